@@ -1,0 +1,17 @@
+"""planner: optimization-based motion planning of redundant robot arms."""
+
+from planner import kinematics, robots
+from planner.errors import InvalidInput, PlannerError, ProblemFileError, SolverError, Unreachable
+from planner.trajectory import Trajectory
+
+__all__ = [
+    "PlannerError",
+    "InvalidInput",
+    "Unreachable",
+    "SolverError",
+    "ProblemFileError",
+    "Trajectory",
+    "kinematics",
+    "robots",
+]
+__version__ = "0.1.0"
