@@ -1,6 +1,6 @@
 """planner: optimization-based motion planning of redundant robot arms."""
 
-from planner import kinematics, robots
+from planner import ik, kinematics, robots
 from planner.errors import InvalidInput, PlannerError, ProblemFileError, SolverError, Unreachable
 from planner.trajectory import Trajectory
 
@@ -11,6 +11,7 @@ __all__ = [
     "SolverError",
     "ProblemFileError",
     "Trajectory",
+    "ik",
     "kinematics",
     "robots",
 ]

@@ -1,0 +1,259 @@
+"""Numeric inverse kinematics for any :class:`~planner.robots.Arm`, within the joint limits.
+
+Hersch & Billard, eq. 5: of the configurations that reach the target, take the one
+nearest to a reference configuration q0,
+
+    q* = argmin_q ½‖q − q0‖²   subject to   K(q) = target,   lower ≤ q ≤ upper,
+
+with K the hand position (target (3,), metres) or the hand pose (target (4, 4)). The
+problem is solved in two phases, each step a small dense bounded QP (qpsolvers):
+
+1. **reach** — Levenberg–Marquardt (damped least squares) with the joint bounds as hard
+   constraints on the step,
+
+       min_δ ½‖J δ − e‖² + ½ λ ‖δ‖²   s.t.   lower − q ≤ δ ≤ upper − q,
+       λ = μ·½‖e‖² + λ̄         (Sugihara's damping, μ raised when a step fails),
+   ‖δ‖∞ ≤ 0.2 rad            (so that it converges to the solution nearest the start),
+
+   started from q0 clipped into the limits, then from random in-limit configurations
+   (seeded) when it stalls;
+2. **nearest** — sequential quadratic programming on eq. 5 from that solution: each
+   step is the linearized problem
+
+       min_δ ½‖q + δ − q0‖²   s.t.   J δ = e,   lower − q ≤ δ ≤ upper − q,   ‖δ‖∞ ≤ Δ,
+
+   followed by minimum-norm restoration steps back onto K(q) = target; a step is kept
+   when it brings q nearer to q0, else the trust radius Δ shrinks. It stops at a KKT
+   point of eq. 5 (δ → 0), i.e. a locally nearest solution.
+
+The error e is the position error p_target − p(q) (m), followed for a pose target by
+the rotation error log₃(R_target R(q)ᵀ) (rad, base frame), matching the Jacobian rows
+of :meth:`Arm.jacobian` (linear, then angular, base-frame aligned).
+
+For the ARMAR arm with a pose target the closed form applies: the exact global
+nearest solution is :meth:`planner.ik.ArmarIK.nearest`, used unless
+``closed_form=False``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import qpsolvers
+
+from planner._checks import as_pose, as_vector
+from planner.errors import InvalidInput, Unreachable
+
+__all__ = ["solve_numeric"]
+
+_SOLVER_PREFERENCE = ("daqp", "quadprog", "proxqp", "osqp")
+# daqp's default primal tolerance (1e-6) lets a step leave an active bound by ~1e-7,
+# which the clip then undoes: the iteration stalls at ‖e‖ ~ 1e-8.
+_SOLVER_OPTIONS = {"daqp": {"primal_tol": 1e-12}}
+_MAX_STEP = 0.2  # rad per phase-1 step: stay on the branch of solutions nearest to the start
+
+
+def _default_solver() -> str:
+    for name in _SOLVER_PREFERENCE:
+        if name in qpsolvers.available_solvers:
+            return name
+    raise InvalidInput(
+        f"no QP solver for solve_numeric: install one of {_SOLVER_PREFERENCE} (pip install daqp)"
+    )
+
+
+class _Problem:
+    """The target, the arm and the QP solver of one solve_numeric call."""
+
+    def __init__(self, arm, target: np.ndarray, solver: str):
+        self.arm = arm
+        self.solver = solver
+        self.pose = target.shape == (4, 4)
+        self.p_target = target[:3, 3] if self.pose else target
+        self.R_target = target[:3, :3] if self.pose else None
+
+    def error_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Error e (3,) or (6,) and the matching Jacobian rows (m, n) at q."""
+        T = self.arm._fk(q)
+        J = self.arm._jacobian(q)
+        e_p = self.p_target - T[:3, 3]
+        if not self.pose:
+            return e_p, J[:3]
+        e_r = pin.log3(self.R_target @ T[:3, :3].T)
+        return np.concatenate([e_p, e_r]), J
+
+    def qp(self, P, c, *, A=None, b=None, lb, ub) -> np.ndarray | None:
+        return qpsolvers.solve_qp(
+            P, c, A=A, b=b, lb=lb, ub=ub, solver=self.solver, **_SOLVER_OPTIONS.get(self.solver, {})
+        )
+
+
+def _reach(prob: _Problem, q: np.ndarray, *, tol: float, max_iter: int) -> tuple[np.ndarray, float]:
+    """Phase 1: bounded Levenberg–Marquardt from q; returns (q, ‖e‖)."""
+    lower, upper = prob.arm.lower, prob.arm.upper
+    n = q.shape[0]
+    e, J = prob.error_jacobian(q)
+    err = float(np.linalg.norm(e))
+    mu = 1.0
+    for _ in range(max_iter):
+        if err <= tol:
+            break
+        lam = mu * 0.5 * err * err + 1e-9
+        lb = np.maximum(lower - q, -_MAX_STEP)
+        ub = np.minimum(upper - q, _MAX_STEP)
+        dq = prob.qp(J.T @ J + lam * np.eye(n), -J.T @ e, lb=lb, ub=ub)
+        if dq is None:
+            break
+        q_new = np.clip(q + dq, lower, upper)
+        e_new, J_new = prob.error_jacobian(q_new)
+        err_new = float(np.linalg.norm(e_new))
+        if err_new < err:
+            q, e, J, err = q_new, e_new, J_new, err_new
+            mu = max(0.1 * mu, 1.0)
+        else:
+            mu *= 10.0  # no decrease: damp harder; a stall means a local minimum of ‖e‖
+            if mu > 1e8 or float(np.max(np.abs(dq))) < 1e-14:
+                break
+    return q, err
+
+
+def _restore(prob: _Problem, q: np.ndarray, *, tol: float, steps: int = 8) -> tuple[np.ndarray, float]:
+    """Minimum-norm bounded Gauss–Newton steps back onto K(q) = target."""
+    lower, upper = prob.arm.lower, prob.arm.upper
+    n = q.shape[0]
+    e, J = prob.error_jacobian(q)
+    err = float(np.linalg.norm(e))
+    for _ in range(steps):
+        if err <= tol:
+            break
+        dq = prob.qp(np.eye(n), np.zeros(n), A=J, b=e, lb=lower - q, ub=upper - q)
+        if dq is None:
+            return _reach(prob, q, tol=tol, max_iter=20)
+        q = np.clip(q + dq, lower, upper)
+        e, J = prob.error_jacobian(q)
+        err = float(np.linalg.norm(e))
+    return q, err
+
+
+def _nearest(prob: _Problem, q: np.ndarray, q0: np.ndarray, *, tol: float, max_iter: int) -> np.ndarray:
+    """Phase 2: SQP on eq. 5 from a solution q (‖e(q)‖ ≤ tol); returns a KKT point."""
+    lower, upper = prob.arm.lower, prob.arm.upper
+    n = q.shape[0]
+    radius = 0.5
+    dist = float(np.linalg.norm(q - q0))
+    eye = np.eye(n)
+    for _ in range(max_iter):
+        e, J = prob.error_jacobian(q)
+        lb = np.maximum(lower - q, -radius)
+        ub = np.minimum(upper - q, radius)
+        dq = prob.qp(eye, q - q0, A=J, b=e, lb=lb, ub=ub)
+        if dq is None:
+            radius *= 0.25
+            if radius < 1e-12:
+                break
+            continue
+        if float(np.max(np.abs(dq))) < 1e-13:
+            break
+        q_new, err_new = _restore(prob, np.clip(q + dq, lower, upper), tol=tol)
+        dist_new = float(np.linalg.norm(q_new - q0))
+        if err_new <= tol and dist_new < dist:
+            q, dist = q_new, dist_new
+            radius = min(2.0 * radius, 1.0)
+        else:
+            radius = 0.25 * min(radius, float(np.max(np.abs(dq))))
+            if radius < 1e-12:
+                break
+    return q
+
+
+def solve_numeric(
+    arm,
+    target,
+    q0,
+    *,
+    tol: float = 1e-10,
+    max_iter: int = 100,
+    restarts: int = 20,
+    seed: int = 0,
+    solver: str | None = None,
+    closed_form: bool = True,
+) -> np.ndarray:
+    """Configuration within the joint limits reaching ``target``, (locally) nearest to q0.
+
+    Parameters
+    ----------
+    arm : Arm
+        Any arm (HOAP-2, ARMAR, URDF).
+    target : array (3,) or (4, 4)
+        Hand position [m] or hand pose (rigid 4×4 transform) in the base frame.
+    q0 : array (n,)
+        Reference configuration [rad]: the solution is the nearest to it (eq. 5 of
+        Hersch & Billard); also the first starting point.
+    tol : float
+        Accepted error ‖e‖ (m and rad).
+    max_iter : int
+        Iterations of each phase.
+    restarts : int
+        Random in-limit starting points tried after q0 when phase 1 stalls.
+    seed : int
+        Seed of the restart sampler (``numpy.random.default_rng(seed)``).
+    solver : str, optional
+        qpsolvers backend (default: daqp, else quadprog, proxqp, osqp).
+    closed_form : bool
+        For ARMAR and a pose target, return the exact global nearest solution of
+        :meth:`ArmarIK.nearest` (default) instead of the numeric local one.
+
+    Returns
+    -------
+    ndarray (n,)
+        q with lower ≤ q ≤ upper and ‖e(q)‖ ≤ tol.
+
+    Raises
+    ------
+    InvalidInput
+        Bad target or q0 shape, non-finite values, a non-rigid pose, bad options.
+    Unreachable
+        No in-limit configuration reaching the target was found from q0 and the
+        random restarts.
+    """
+    q0 = arm.check_q(q0, "q0")
+    target_arr = np.asarray(target, dtype=float) if not isinstance(target, (str, bytes)) else None
+    if target_arr is not None and target_arr.shape == (4, 4):
+        target_arr = as_pose(target_arr, "target")
+    elif target_arr is not None and target_arr.shape == (3,):
+        target_arr = as_vector(target_arr, 3, "target")
+    else:
+        shape = None if target_arr is None else target_arr.shape
+        raise InvalidInput(f"target must be a position (3,) or a pose (4, 4), got shape {shape}")
+    if not (np.isfinite(tol) and tol > 0):
+        raise InvalidInput(f"tol must be a positive number, got {tol!r}")
+    if int(max_iter) < 1 or int(restarts) < 0:
+        raise InvalidInput(f"max_iter must be ≥ 1 and restarts ≥ 0, got {max_iter!r}, {restarts!r}")
+    if solver is None:
+        solver = _default_solver()
+    elif solver not in qpsolvers.available_solvers:
+        raise InvalidInput(f"QP solver {solver!r} is not installed; available: {qpsolvers.available_solvers}")
+
+    if closed_form and target_arr.shape == (4, 4) and getattr(arm, "name", "") == "armar7" and arm.dh:
+        from planner.ik.armar import ArmarIK
+
+        return ArmarIK(arm).nearest(target_arr, q0)
+
+    prob = _Problem(arm, target_arr, solver)
+    rng = np.random.default_rng(seed)
+    best_err = np.inf
+    start = np.clip(q0, arm.lower, arm.upper)
+    for attempt in range(int(restarts) + 1):
+        if attempt > 0:
+            start = rng.uniform(arm.lower, arm.upper)
+        q, err = _reach(prob, start, tol=tol, max_iter=int(max_iter))
+        best_err = min(best_err, err)
+        if err <= tol:
+            q = _nearest(prob, q, q0, tol=tol, max_iter=int(max_iter))
+            return np.clip(q, arm.lower, arm.upper)
+    kind = "pose" if prob.pose else "position"
+    raise Unreachable(
+        f"no configuration within the joint limits of {arm.name} reaches the target {kind}: "
+        f"the smallest error found from q0 and {restarts} random restarts is {best_err:.3g} "
+        "(target out of reach, or reachable only outside the joint limits)"
+    )
