@@ -1,0 +1,467 @@
+"""Hersch & Billard's multi-referential reaching controller (Sec. III).
+
+Two VITE attractors run in parallel, one on the joint angles θ (n,) and one on the hand
+location x (m,), and each step their proposals are projected onto the arm (eq. 10):
+
+1. θ_T = argmin_{θ ∈ Θ_T} ‖θ − θ_t‖ (eq. 5), computed when the target is set or
+   switched (not every step): :func:`planner.ik.solve_numeric`, which is
+   :meth:`planner.ik.ArmarIK.nearest` for a pose target on ARMAR;
+2. joint VITE (eqs 6–7):  θ̇^d = θ̇_t + α(−θ̇_t + β(θ_T − θ_t)),  θ^d = θ_t + θ̇^d;
+3. hand VITE (eqs 8–9):   ẋ^d = ẋ_t + α(−ẋ_t + β(x_T − x_t)),    x^d = x_t + ẋ^d;
+4. projection: eq. 11 in closed form (:mod:`planner.control.projection`) or the QP
+   with hard joint bounds (:mod:`planner.control.qp`), weights by mode
+   (:mod:`planner.control.weights`, eq. 12 for ``hybrid-jla``);
+5. θ̇_{t+1} = θ_{t+1} − θ_t, ẋ_{t+1} = x_{t+1} − x_t (per-step differences, as in the paper).
+
+A hand target is a position (3,) [m] (m = 3, as in the paper) or a pose (4, 4)
+(m = 6): the orientation rows of x − x_T are the SO(3) log, log₃(R_T R_tᵀ) [rad, base
+frame], ẋ's orientation rows are log₃(R_t R_{t−1}ᵀ), and J is the full (6, n) Jacobian.
+Orientation rows of W^x are w_x · ``rot_length``² (1 rad counts as ``rot_length`` m).
+
+Joint limits. The closed-form projection knows nothing of them: a step that would
+cross a limit is saturated at the limit (as the joint of a real arm stops there), and
+the step is counted as a *limit hit* — the velocity discontinuity of the paper's
+Fig. 7. The QP projection keeps θ_min ≤ θ_{t+1} ≤ θ_max as hard bounds (a tiny solver
+excess, ≤ 1e-9 rad, is also clipped; it is recorded as ``max_qp_excess``).
+
+Time. α, β are per step; a step lasts ``dt`` seconds. Sample k is at t = k·dt;
+``qd`` = θ̇/dt [rad/s] and ``qdd`` = (θ̇_k − θ̇_{k−1})/dt² [rad/s²]. Sample 0 is q0 at rest.
+
+Events. ``switches``: (step, new target): from that sample on, the VITEs chase the new
+target (θ_T recomputed from the current θ); the velocity state is kept, so velocities
+stay continuous (VITE is second order). ``perturbations``: (step, Δq): the arm is
+displaced by Δq [rad] at that sample (then clipped into the limits); the controller's
+velocity state is kept (qd at that sample excludes the kick, so it stays continuous).
+
+Stop rule. ``steps`` is the maximum; with ``stop=True`` (default) the rollout ends at
+the first sample, after the last event, where ‖x − x_T‖ ≤ ``stop_tol`` [m] (and, for
+a pose, the rotation error ≤ ``rot_tol`` [rad]) and the arm is at rest,
+max_i |q̇_i| ≤ ``rest_tol`` [rad/s]. ``info["converged"]`` and
+``info["converged_step"]``/``info["converged_time"]`` record it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from planner._checks import as_pose, as_vector
+from planner.control.projection import closed_form_step
+from planner.control.qp import make_qp, qp_problem
+from planner.control.vite import check_gains
+from planner.control.weights import MODES, jla_ratio
+from planner.errors import InvalidInput
+from planner.robots.arm import Arm
+from planner.trajectory import Trajectory
+
+__all__ = ["MultiReferential", "PROJECTIONS"]
+
+PROJECTIONS = ("closed-form", "qp")
+_HIT_TOL = 1e-9  # rad: a saturation larger than this is a limit hit
+_JLA_FLOOR = 1e-6  # QP only: eq. 12's ratio floored at 1e-6·γ so that W^θ = w_x/ratio stays finite
+
+
+def _positive(name: str, value, *, allow_none: bool = False):
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise InvalidInput(f"{name} must be a positive number, got {type(value).__name__}")
+    if not (np.isfinite(value) and value > 0):
+        raise InvalidInput(f"{name} must be a positive finite number, got {value!r}")
+    return float(value)
+
+
+def _reach_scale(arm: Arm) -> float:
+    """Sum of the link offsets [m]: an upper bound on the arm's reach."""
+    return float(
+        sum(np.linalg.norm(j.placement[:3, 3]) for j in arm.joints) + np.linalg.norm(arm.tip_placement[:3, 3])
+    )
+
+
+class _Target:
+    """A validated hand target: position p (3,) and, for a pose, rotation R (3, 3)."""
+
+    def __init__(self, value, name: str):
+        if isinstance(value, (str, bytes)):
+            raise InvalidInput(f"{name} must be a hand position (3,) or pose (4, 4), got a string")
+        try:
+            shape = np.shape(value)
+        except (TypeError, ValueError):
+            shape = None
+        if shape == (4, 4):
+            T = as_pose(value, name)
+            self.pose, self.p, self.R, self.raw = True, T[:3, 3].copy(), T[:3, :3].copy(), T
+        elif shape == (3,):
+            self.pose, self.p, self.R = False, as_vector(value, 3, name), None
+            self.raw = self.p
+        else:
+            raise InvalidInput(f"{name} must be a hand position (3,) [m] or a pose (4, 4), got shape {shape}")
+
+    def tolist(self):
+        return self.raw.tolist()
+
+
+class MultiReferential:
+    """The multi-referential VITE controller for any :class:`~planner.robots.Arm`.
+
+    Parameters
+    ----------
+    arm : Arm
+    mode : {"cartesian", "joint", "hybrid", "hybrid-jla"}
+        Weights of the projection (see :mod:`planner.control.weights`).
+    alpha, beta : float
+        VITE gains per step (eq. 3, 6–9); 0 < α ≤ 1, 0 < β < 1.
+    dt : float
+        Duration of a step [s] (0.01 s).
+    gamma : float, optional
+        Maximum of eq. 12's ratio w^x/w^θ [rad²/m²]; default 10/L², L the sum of the
+        arm's link offsets (≈ 190 for HOAP-2, 16 for ARMAR).
+    w_x : float
+        Hand weight [1/m²] (W^x = w_x I; orientation rows w_x·rot_length²).
+    w_theta : float, optional
+        Joint weight of ``hybrid`` [1/rad²]; default w_x/γ (eq. 12 at mid-range).
+        Only the ratio w_x/w_θ matters.
+    damping : float
+        λ [m/rad] of ``cartesian`` mode: W^θ = w_x λ² I with θ^d = θ_t (damped least
+        squares); 1e-3 bends a step by ~λ²/σ² relative (σ a singular value of J, m/rad).
+    rot_length : float
+        Length [m] that one radian of orientation error counts as (pose targets).
+    projection : {"closed-form", "qp"}
+    solver : str
+        qpsolvers solver name for ``projection="qp"``; "osqp", "daqp" and "quadprog"
+        have fast native paths (``qp_fast=True``), others go through qpsolvers.
+    qp_fast : bool
+        Use the native warm-started path when there is one.
+    velocity_bound : float or array (n,), optional
+        |q̇_i| ≤ v̄_i [rad/s] as hard bounds in the QP (θ_t ± v̄ dt).
+    stop_tol, rot_tol, rest_tol : float
+        Stop rule: hand within ``stop_tol`` [m] (1 mm) and ``rot_tol`` [rad] of the
+        target, max |q̇| ≤ ``rest_tol`` [rad/s].
+    """
+
+    def __init__(
+        self,
+        arm: Arm,
+        mode: str = "hybrid-jla",
+        *,
+        alpha: float = 0.08,
+        beta: float = 0.03,
+        dt: float = 0.01,
+        gamma: float | None = None,
+        w_x: float = 1.0,
+        w_theta: float | None = None,
+        damping: float = 1e-3,
+        rot_length: float = 0.1,
+        projection: str = "closed-form",
+        solver: str = "osqp",
+        qp_fast: bool = True,
+        velocity_bound=None,
+        stop_tol: float = 1e-3,
+        rot_tol: float = 1e-3,
+        rest_tol: float = 1e-2,
+    ):
+        if not isinstance(arm, Arm):
+            raise InvalidInput(
+                f"arm must be a planner Arm (e.g. planner.robots.hoap2()), got {type(arm).__name__}"
+            )
+        if not isinstance(mode, str) or mode not in MODES:
+            raise InvalidInput(f"unknown mode {mode!r}: choose one of {list(MODES)}")
+        if not isinstance(projection, str) or projection not in PROJECTIONS:
+            raise InvalidInput(f"unknown projection {projection!r}: choose one of {list(PROJECTIONS)}")
+        self.arm = arm
+        self.mode = mode
+        self.alpha, self.beta = check_gains(alpha, beta)
+        self.dt = _positive("dt", dt)
+        self.gamma = _positive("gamma", gamma, allow_none=True) or 10.0 / _reach_scale(arm) ** 2
+        self.w_x = _positive("w_x", w_x)
+        self.w_theta = _positive("w_theta", w_theta, allow_none=True) or self.w_x / self.gamma
+        self.damping = _positive("damping", damping)
+        self.rot_length = _positive("rot_length", rot_length)
+        self.projection = projection
+        self.solver = solver if projection == "qp" else None
+        self.qp_fast = bool(qp_fast)
+        if projection == "qp":
+            make_qp(solver, arm.n, fast=qp_fast)  # validates the name now, not mid-rollout
+        if velocity_bound is None:
+            self.velocity_bound = None
+        else:
+            vb = np.broadcast_to(np.asarray(velocity_bound, dtype=float), (arm.n,)).copy()
+            if not np.all(np.isfinite(vb) & (vb > 0)):
+                raise InvalidInput(
+                    f"velocity_bound must be positive and finite [rad/s], got {velocity_bound!r}"
+                )
+            if projection != "qp":
+                raise InvalidInput("velocity_bound is a hard QP bound: use it with projection='qp'")
+            self.velocity_bound = vb
+        self.stop_tol = _positive("stop_tol", stop_tol)
+        self.rot_tol = _positive("rot_tol", rot_tol)
+        self.rest_tol = _positive("rest_tol", rest_tol)
+
+    def __repr__(self) -> str:
+        return f"MultiReferential({self.arm.name!r}, mode={self.mode!r}, projection={self.projection!r})"
+
+    # -- θ_T (eq. 5) -------------------------------------------------------------------
+    def target_configuration(self, target, q) -> np.ndarray:
+        """θ_T of eq. 5: the in-limit configuration reaching ``target`` nearest to q (n,).
+
+        Raises :class:`planner.Unreachable` when no such configuration exists.
+        """
+        from planner.ik import solve_numeric
+
+        tgt = target if isinstance(target, _Target) else _Target(target, "target")
+        return solve_numeric(self.arm, tgt.raw, self.arm.check_q(q))
+
+    # -- weights ----------------------------------------------------------------------
+    def _hand_weights(self, m: int) -> np.ndarray:
+        w = np.full(m, self.w_x)
+        w[3:] *= self.rot_length**2
+        return w
+
+    # -- the rollout -------------------------------------------------------------------
+    def reach(self, q0, target, *, steps: int = 600, switches=None, perturbations=None, stop: bool = True):
+        """Roll the controller out from q0 at rest towards ``target``.
+
+        Parameters
+        ----------
+        q0 : array (n,)
+            Start configuration [rad], within the joint limits.
+        target : array (3,) or (4, 4)
+            Hand position [m] or pose in the base frame.
+        steps : int
+            Maximum number of steps (the trajectory has at most steps + 1 samples).
+        switches : list of (step, target), optional
+            Target switches (Fig. 9); steps strictly increasing in [1, steps), targets of
+            the same kind (position or pose) as ``target``.
+        perturbations : list of (step, Δq (n,)), optional
+            Joint displacements applied at those samples.
+        stop : bool
+            End at convergence (the stop rule in the module docstring).
+
+        Returns
+        -------
+        Trajectory
+            t (N,), q, qd, qdd (N, n), x (N, 3); ``extras["jla_ratio"]`` (N, n): eq. 12's
+            w^x/w^θ_i at each sample (``hybrid-jla``); ``info``: mode, projection, solver,
+            gains, converged / converged_step / converged_time, final_error, limit_hits
+            (steps with a saturated joint), limit_hit_joints, max_qp_excess, theta_targets,
+            switches, perturbations.
+
+        Raises
+        ------
+        InvalidInput
+            Bad q0 (shape, NaN, outside the limits), target, steps or events.
+        Unreachable
+            A target has no in-limit configuration (eq. 5).
+        SolverError
+            The QP solver failed at some step.
+        """
+        arm = self.arm
+        q0 = arm.check_q(q0, "q0")
+        if not arm.within_limits(q0, tol=1e-12):
+            raise InvalidInput(
+                f"q0 is outside the joint limits of {arm.name}: clip it into [lower, upper] first"
+            )
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+            raise InvalidInput(f"steps must be a positive integer, got {steps!r}")
+        steps = int(steps)
+        first = _Target(target, "target")
+        events = self._events(first, steps, switches, perturbations)
+        return self._rollout(q0, first, steps, events, stop)
+
+    def _events(self, first: _Target, steps: int, switches, perturbations):
+        """Validated events: ({step: _Target}, {step: Δq (n,)})."""
+        out: tuple[dict, dict] = ({}, {})
+        for label, items, table in (("switches", switches, out[0]), ("perturbations", perturbations, out[1])):
+            if items is None:
+                continue
+            try:
+                items = [tuple(item) for item in items]
+            except TypeError:
+                raise InvalidInput(f"{label} must be a list of (step, value) pairs") from None
+            last = 0
+            for i, item in enumerate(items):
+                if len(item) != 2:
+                    raise InvalidInput(f"{label}[{i}] must be a (step, value) pair, got {len(item)} items")
+                k, value = item
+                if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not last < k < steps:
+                    raise InvalidInput(
+                        f"{label}[{i}] step must be an integer, increasing, in [1, steps={steps}), got {k!r}"
+                    )
+                last = int(k)
+                if label == "perturbations":
+                    table[last] = as_vector(value, self.arm.n, f"perturbations[{i}] Δq")
+                    continue
+                tgt = _Target(value, f"switches[{i}] target")
+                if tgt.pose != first.pose:
+                    kind = "pose (4, 4)" if first.pose else "position (3,)"
+                    raise InvalidInput(f"switches[{i}] target must be a {kind} like the first target")
+                table[last] = tgt
+        return out
+
+    def _rollout(self, q0: np.ndarray, target: _Target, steps: int, events, stop: bool) -> Trajectory:
+        switches, kicks = events
+        arm, mode, alpha, beta, dt = self.arm, self.mode, self.alpha, self.beta, self.dt
+        n, pose = arm.n, target.pose
+        m = 6 if pose else 3
+        lower, upper = arm.lower, arm.upper
+        model, data, fid = arm.model, arm.data, arm.frame_id
+        last_event = max([0, *switches, *kicks])
+
+        wx = self._hand_weights(m)
+        wx_inv = 1.0 / wx
+        jla = mode == "hybrid-jla"
+        if mode == "cartesian":
+            r_fixed = np.full(n, 1.0 / (self.w_x * self.damping**2))
+        elif mode == "hybrid":
+            r_fixed = np.full(n, 1.0 / self.w_theta)
+        else:
+            r_fixed = None
+        qp = make_qp(self.solver, n, fast=self.qp_fast) if self.projection == "qp" else None
+        wx_qp = np.zeros(m) if mode == "joint" else wx
+        if qp is not None:
+            P_buf, c_buf = np.empty((n, n)), np.empty(n)
+            vstep = None if self.velocity_bound is None else self.velocity_bound * dt
+            if mode == "joint":
+                wth_qp = np.ones(n)
+            elif r_fixed is not None:
+                wth_qp = 1.0 / r_fixed
+        zeros_n = np.zeros(n)
+
+        Q = np.empty((steps + 1, n))
+        V = np.zeros((steps + 1, n))  # per-step velocity state θ̇
+        X = np.empty((steps + 1, 3))
+        ratios = np.zeros((steps + 1, n)) if jla else None
+        theta, thetadot = q0.copy(), np.zeros(n)
+        theta_T = self.target_configuration(target, theta)
+        theta_targets = [theta_T.tolist()]
+        xdot = np.zeros(m)
+        p_prev = R_prev = None
+        xdot_known = True  # sample 0 is at rest
+        hits, hit_joints, qp_excess = 0, np.zeros(n, dtype=bool), 0.0
+        converged_step = None
+        ratio = np.empty(n)
+        e = np.empty(m)
+        k = 0
+        while True:
+            Jfull = pin.computeFrameJacobian(model, data, theta, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            M = data.oMf[fid]
+            p = M.translation.copy()
+            X[k] = p
+            Q[k] = theta
+            V[k] = thetadot
+            R = M.rotation.copy() if pose else None
+            if not xdot_known:
+                xdot[:3] = p - p_prev
+                if pose:
+                    xdot[3:] = pin.log3(R @ R_prev.T)
+            xdot_known = False
+            if k in switches:
+                target = switches[k]
+                theta_T = self.target_configuration(target, theta)
+                theta_targets.append(theta_T.tolist())
+            err_p = target.p - p
+            err_r = pin.log3(target.R @ R.T) if pose else None
+            if jla:
+                jla_ratio(theta, lower, upper, self.gamma, out=ratio)
+                ratios[k] = ratio
+            if converged_step is None and k >= last_event:
+                if (
+                    np.sqrt(err_p @ err_p) <= self.stop_tol
+                    and (not pose or np.sqrt(err_r @ err_r) <= self.rot_tol)
+                    and np.max(np.abs(thetadot)) <= self.rest_tol * dt
+                ):
+                    converged_step = k
+                    if stop:
+                        break
+            if k == steps:
+                break
+
+            # hand VITE (eqs 8–9): e = x^d_{t+1} − x_t = ẋ^d_{t+1}
+            e[:3] = xdot[:3] + alpha * (beta * err_p - xdot[:3])
+            if pose:
+                e[3:] = xdot[3:] + alpha * (beta * err_r - xdot[3:])
+            # joint VITE (eqs 6–7): d = θ^d_{t+1} − θ_t = θ̇^d_{t+1}
+            d = thetadot + alpha * (beta * (theta_T - theta) - thetadot)
+            J = Jfull[:m]
+
+            if qp is None:
+                if mode == "joint":
+                    step = d
+                elif mode == "cartesian":
+                    step = closed_form_step(J, e, zeros_n, r_fixed, wx_inv)
+                else:
+                    r = ratio / self.w_x if jla else r_fixed
+                    step = closed_form_step(J, e, d, r, wx_inv)
+                new = theta + step
+            else:
+                if jla:
+                    wth_qp = self.w_x / np.maximum(ratio, _JLA_FLOOR * self.gamma)
+                dd = zeros_n if mode == "cartesian" else d
+                P, c = qp_problem(J, e, dd, wth_qp, wx_qp, out_P=P_buf, out_c=c_buf)
+                lb, ub = lower - theta, upper - theta
+                if vstep is not None:
+                    np.maximum(lb, -vstep, out=lb)
+                    np.minimum(ub, vstep, out=ub)
+                step = qp.solve(P, c, lb, ub)
+                new = theta + step
+                excess = max(float(np.max(new - upper)), float(np.max(lower - new)), 0.0)
+                qp_excess = max(qp_excess, excess)
+            clipped = np.clip(new, lower, upper)
+            over = np.abs(clipped - new) > _HIT_TOL
+            if over.any():
+                hits += 1
+                hit_joints |= over
+            thetadot = clipped - theta
+            theta = clipped
+            k += 1
+            if k in kicks:
+                # the arm is displaced; the velocity state (θ̇, ẋ) is the controller's own
+                p_prev, R_prev = p, R
+                Mpre = arm._fk(theta)
+                xdot[:3] = Mpre[:3, 3] - p_prev
+                if pose:
+                    xdot[3:] = pin.log3(Mpre[:3, :3] @ R_prev.T)
+                xdot_known = True
+                theta = np.clip(theta + kicks[k], lower, upper)
+            else:
+                p_prev, R_prev = p, R
+
+        N = k + 1
+        t = np.arange(N) * dt
+        qd = V[:N] / dt
+        qdd = np.zeros_like(qd)
+        qdd[1:] = np.diff(qd, axis=0) / dt
+        final_err = float(np.linalg.norm(target.p - X[N - 1]))
+        info = {
+            "controller": "MultiReferential",
+            "arm": arm.name,
+            "mode": mode,
+            "projection": self.projection,
+            "solver": None if qp is None else qp.name,
+            "qp_backend": None if qp is None else type(qp).__name__,
+            "alpha": alpha,
+            "beta": beta,
+            "dt": dt,
+            "gamma": self.gamma,
+            "w_x": self.w_x,
+            "w_theta": self.w_theta,
+            "damping": self.damping,
+            "target_kind": "pose" if pose else "position",
+            "target": target.tolist(),
+            "max_steps": steps,
+            "stop_tol": self.stop_tol,
+            "rest_tol": self.rest_tol,
+            "rot_tol": self.rot_tol,
+            "converged": converged_step is not None,
+            "converged_step": converged_step,
+            "converged_time": None if converged_step is None else converged_step * dt,
+            "final_error": final_err,
+            "limit_hits": hits,
+            "limit_hit_joints": [arm.joint_names[i] for i in np.flatnonzero(hit_joints)],
+            "max_qp_excess": qp_excess,
+            "theta_targets": theta_targets,
+            "switches": [[int(s), switches[s].tolist()] for s in sorted(switches)],
+            "perturbations": [[int(s), kicks[s].tolist()] for s in sorted(kicks)],
+        }
+        extras = {"jla_ratio": ratios[:N]} if jla else None
+        return Trajectory(t, Q[:N], qd=qd, qdd=qdd, x=X[:N], info=info, extras=extras)

@@ -1,0 +1,183 @@
+"""The projection of eq. 10 as a QP with hard joint bounds.
+
+Linearized at θ_t, with Δθ = θ_{t+1} − θ_t, d = θ^d_{t+1} − θ_t, e = x^d_{t+1} − x_t:
+
+    min_Δθ  ½ Δθᵀ P Δθ + cᵀ Δθ,    P = W^θ + Jᵀ W^x J,   c = −(W^θ d + Jᵀ W^x e)
+    s.t.    lb ≤ Δθ ≤ ub,          lb = max(θ_min − θ_t, −v̄ dt),  ub = min(θ_max − θ_t, v̄ dt)
+
+(the same objective as eq. 11 up to a factor 2 and a constant; without active bounds
+the minimizer is eq. 11's step). v̄ [rad/s] is the optional per-step velocity bound.
+
+Two ways to solve it:
+
+* :class:`QpsolversQP`: ``qpsolvers.solve_qp(..., solver=name)``, any installed
+  solver by name; qpsolvers builds a new problem at every call.
+* fast paths that keep the solver's problem between steps: :class:`OSQPQP` (one OSQP
+  workspace, ``update`` of P, c, lb, ub and its built-in warm start from the previous
+  step), :class:`DAQPQP` and :class:`QuadprogQP` (dense active-set solvers called
+  natively, DAQP warm-started from the previous active set).
+
+OSQP runs with eps_abs = eps_rel = 1e-10 and solution polishing: at the default
+tolerances (1e-3) its steps are far too small near convergence, where c is tiny.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.errors import InvalidInput, SolverError
+
+__all__ = ["qp_problem", "make_qp", "QpsolversQP", "OSQPQP", "DAQPQP", "QuadprogQP", "FAST_SOLVERS"]
+
+OSQP_SETTINGS = {"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True, "max_iter": 20000, "verbose": False}
+_QPSOLVERS_SETTINGS = {
+    "osqp": {k: v for k, v in OSQP_SETTINGS.items() if k != "verbose"},
+    "daqp": {"primal_tol": 1e-12, "dual_tol": 1e-12},
+}
+
+
+def qp_problem(J, e, d, w_theta, w_x, *, out_P=None, out_c=None):
+    """P (n, n) and c (n,) of the projection QP for diagonal weights w_theta (n,) > 0 and
+    w_x (m,) ≥ 0. Unchecked (hot loop); fills ``out_P``/``out_c`` when given."""
+    JW = J.T * w_x
+    P = np.matmul(JW, J, out=out_P)
+    P.flat[:: P.shape[0] + 1] += w_theta
+    c = np.matmul(JW, e, out=out_c)
+    c += w_theta * d
+    np.negative(c, out=c)
+    return P, c
+
+
+class QpsolversQP:
+    """Solve through ``qpsolvers.solve_qp`` with the named solver (tight tolerances for
+    OSQP and DAQP), warm-started from the previous solution."""
+
+    def __init__(self, solver: str, n: int):
+        self.name = solver
+        self._settings = _QPSOLVERS_SETTINGS.get(solver, {})
+        self._x = None
+
+    def solve(self, P, c, lb, ub) -> np.ndarray:
+        import qpsolvers
+
+        x = qpsolvers.solve_qp(P, c, lb=lb, ub=ub, solver=self.name, initvals=self._x, **self._settings)
+        if x is None:
+            raise SolverError(
+                f"qpsolvers/{self.name} found no solution of the projection QP", solver=self.name
+            )
+        self._x = x
+        return x
+
+
+class OSQPQP:
+    """One OSQP workspace for the whole rollout: dense upper-triangular P pattern, A = I;
+    each step updates P, c, lb, ub and OSQP warm-starts from the previous (x, y).
+
+    Polishing is switched on (and the step re-solved, warm) only when a bound is within
+    1e-8 of being active: OSQP 1.x prints "Polishing not needed" to stdout at every
+    polished solve with an empty active set, whatever ``verbose`` (osqp/osqp#785), and
+    without active bounds the ADMM solution at eps 1e-10 needs no polishing.
+    """
+
+    name = "osqp"
+    _ACTIVE = 1e-8
+
+    def __init__(self, n: int):
+        import osqp
+        import scipy.sparse as sp
+
+        self._osqp = osqp
+        rows, cols = np.tril_indices(n)  # (col, row) pairs of the upper triangle, column-major
+        self._iu = (cols, rows)
+        pattern = sp.csc_matrix(np.triu(np.ones((n, n)) + np.eye(n)))
+        self._solver = osqp.OSQP()
+        settings = dict(OSQP_SETTINGS, polishing=False)
+        self._solver.setup(
+            pattern, np.zeros(n), sp.identity(n, format="csc"), -np.ones(n), np.ones(n), **settings
+        )
+
+    def solve(self, P, c, lb, ub) -> np.ndarray:
+        solver = self._solver
+        solver.update(Px=P[self._iu], q=c, l=lb, u=ub)
+        res = solver.solve()
+        self._check(res)
+        x = res.x
+        if np.any(x - lb <= self._ACTIVE) or np.any(ub - x <= self._ACTIVE):
+            solver.update_settings(polishing=True)
+            res = solver.solve()
+            solver.update_settings(polishing=False)
+            self._check(res)
+        return res.x
+
+    def _check(self, res) -> None:
+        if res.info.status_val != self._osqp.SolverStatus.OSQP_SOLVED:
+            raise SolverError(
+                f"OSQP did not solve the projection QP: {res.info.status}",
+                status=res.info.status,
+                solver="osqp",
+            )
+
+
+class DAQPQP:
+    """DAQP called natively with simple bounds, warm-started from the last active set."""
+
+    name = "daqp"
+
+    def __init__(self, n: int):
+        import daqp
+
+        self._daqp = daqp
+        self._A = np.zeros((0, n))
+        self._sense = np.zeros(n, dtype=np.int32)
+
+    def solve(self, P, c, lb, ub) -> np.ndarray:
+        x, _, flag, info = self._daqp.solve(P, c, self._A, ub, lb, self._sense)
+        if flag < 1:
+            raise SolverError(
+                f"DAQP did not solve the projection QP (exitflag {flag})", status=str(flag), solver="daqp"
+            )
+        # warm start: the bounds active now start the next step's active set
+        # (DAQP sense bits: 1 = active, 2 = at the lower bound; λ < 0 at a lower bound)
+        lam = info["lam"]
+        self._sense[:] = (lam != 0.0) * 1 + (lam < 0.0) * 2
+        return x
+
+
+class QuadprogQP:
+    """quadprog (Goldfarb–Idnani dual active set) called natively: Cᵀx ≥ b with C = [I, −I]."""
+
+    name = "quadprog"
+
+    def __init__(self, n: int):
+        import quadprog
+
+        self._solve = quadprog.solve_qp
+        self._C = np.hstack([np.eye(n), -np.eye(n)])
+        self._b = np.empty(2 * n)
+        self._n = n
+
+    def solve(self, P, c, lb, ub) -> np.ndarray:
+        self._b[: self._n] = lb
+        np.negative(ub, out=self._b[self._n :])
+        try:
+            return self._solve(P, -c, self._C, self._b)[0]
+        except ValueError as exc:
+            raise SolverError(f"quadprog did not solve the projection QP: {exc}", solver="quadprog") from None
+
+
+FAST_SOLVERS = {"osqp": OSQPQP, "daqp": DAQPQP, "quadprog": QuadprogQP}
+
+
+def make_qp(solver: str, n: int, *, fast: bool = True):
+    """The QP backend for ``solver``: the fast native path when there is one and
+    ``fast`` is true, else qpsolvers. Raises InvalidInput for an unknown solver."""
+    import qpsolvers
+
+    if not isinstance(solver, str) or solver not in qpsolvers.available_solvers:
+        raise InvalidInput(
+            f"unknown QP solver {solver!r}: installed solvers known to qpsolvers are "
+            f"{sorted(qpsolvers.available_solvers)}"
+        )
+    if fast and solver in FAST_SOLVERS:
+        return FAST_SOLVERS[solver](n)
+    return QpsolversQP(solver, n)

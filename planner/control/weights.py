@@ -1,0 +1,43 @@
+"""Weights of the multi-referential projection (Hersch & Billard eqs 10–12).
+
+The projection (eq. 10) weighs the joint VITE by the diagonal W^θ (n,) [1/rad²] and the
+hand VITE by the diagonal W^x (m,) [1/m², and 1/rad² for orientation rows]. Only their
+ratio matters. The modes:
+
+=============  ==================================================================
+``cartesian``  W^θ = λ² I (λ = ``damping``) with θ^d = θ_t, i.e. damped least squares
+               (Wampler): the minimal damping that keeps the step finite at a
+               singularity; the joint VITE is ignored. With λ → 0 this is the
+               Moore–Penrose step (W^θ = 0 in the paper).
+``joint``      W^x = 0: the joint VITE alone, θ_{t+1} = θ^d_{t+1} exactly.
+``hybrid``     fixed W^x = w_x I, W^θ = w_θ I.
+``hybrid-jla`` eq. 12 per joint: w^x / w^θ_i = ½ γ (1 − cos(2π (θ_i − θ_min)/(θ_max − θ_min))),
+               0 at both limits (pure joint control of joint i) and γ at mid-range.
+=============  ==================================================================
+
+Internally the projection uses R = (W^θ)⁻¹, which is finite in every mode (R_i = 0
+at a joint limit in ``hybrid-jla``), see :mod:`planner.control.projection`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["MODES", "jla_ratio"]
+
+MODES = ("cartesian", "joint", "hybrid", "hybrid-jla")
+
+
+def jla_ratio(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, gamma: float, out=None) -> np.ndarray:
+    """Eq. 12: the weight ratio w^x / w^θ_i for each joint, shape (n,), in [0, γ].
+
+    ``q`` outside [lower, upper] is clamped to the range first (the ratio is 0 at and
+    beyond a limit). Unchecked (hot loop); ``out`` (n,) is filled when given.
+    """
+    u = np.clip((q - lower) / (upper - lower), 0.0, 1.0)
+    out = np.empty_like(u) if out is None else out
+    np.multiply(2.0 * np.pi, u, out=out)
+    np.cos(out, out=out)
+    np.subtract(1.0, out, out=out)
+    out *= 0.5 * gamma
+    return out
