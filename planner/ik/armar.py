@@ -1,0 +1,318 @@
+"""ArmarIK: every solution of a hand pose of the ARMAR arm, its redundancy, and choices in it.
+
+The arm (Asfour & Dillmann, Table I) has 7 joints for a 6-DOF hand pose; the redundancy
+is parameterized by θ1 itself with a branch sign σ = ±1 (ERRATA, "a better redundancy
+parameter"): fixing θ1 fixes the shoulder point S = l_s(c1, s1, 0), the rest is a
+spherical shoulder, an elbow and a spherical wrist with at most two solutions (see
+:mod:`planner.ik.closed_form`). The feasible set of θ1 under the joint limits is a union
+of intervals (:mod:`planner.ik.intervals`), and choices in it are 1-D problems.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner._checks import as_matrix, as_pose, as_vector
+from planner.errors import InvalidInput, Unreachable
+from planner.ik.closed_form import LIMIT_TOL, solve_arrays, solve_scalar, wrist_center
+from planner.ik.intervals import Scan, scan_theta1
+
+__all__ = ["ArmarIK"]
+
+_FD_STEP = 1e-7  # rad, finite-difference step of the 1-D Newton refinement in nearest()
+_NEWTON_ITERS = 30
+_SAME_TOL = 1e-9  # rad: q_ref closer than this to the solution at θ1 = q_ref[0] is that solution
+_ORTHO_TOL = 1e-6  # as planner._checks.as_pose
+
+
+class ArmarIK:
+    """Closed-form inverse kinematics of an arm made by :func:`planner.robots.armar7`.
+
+    Parameters
+    ----------
+    arm : Arm
+        An ARMAR arm (any link lengths). Other arms raise :class:`InvalidInput` (use
+        :func:`planner.ik.solve_numeric` for them).
+
+    Notes
+    -----
+    Angles in radians, lengths in metres, poses (4, 4) in the arm's base frame. Joint
+    angles are wrapped into the joint ranges (θ3 ∈ [−230°, 90°] and θ5 ∈ [0°, 350°] span
+    more than a half-turn), and every returned configuration is within the limits.
+    """
+
+    def __init__(self, arm):
+        dh = getattr(arm, "dh", None)
+        lengths = getattr(dh, "lengths", None) or {}
+        if getattr(arm, "name", None) != "armar7" or not {"l_s", "l_u", "l_f", "l_h"} <= set(lengths):
+            raise InvalidInput(
+                f"ArmarIK needs an arm made by planner.robots.armar7(...), got {arm!r}; "
+                "use planner.ik.solve_numeric for other arms"
+            )
+        self.arm = arm
+        self.l_s, self.l_u, self.l_f, self.l_h = (float(lengths[k]) for k in ("l_s", "l_u", "l_f", "l_h"))
+        self.lengths = (self.l_s, self.l_u, self.l_f)
+        self.lower = np.array(arm.lower, dtype=float)
+        self.upper = np.array(arm.upper, dtype=float)
+        self._lower_list = self.lower.tolist()
+        self._upper_list = self.upper.tolist()
+
+    def __repr__(self) -> str:
+        return f"ArmarIK(l_s={self.l_s}, l_u={self.l_u}, l_f={self.l_f}, l_h={self.l_h})"
+
+    # -- inputs ---------------------------------------------------------------------
+    def _pose(self, T, name: str = "T") -> np.ndarray:
+        """Validated pose (4, 4); a fast scalar check for well-formed input, as_pose otherwise."""
+        if isinstance(T, np.ndarray) and T.shape == (4, 4) and T.dtype == np.float64:
+            (r0, r1, r2, last) = T.tolist()
+            if all(math.isfinite(v) for row in (r0, r1, r2, last) for v in row) and last == [0, 0, 0, 1]:
+                a, b, c = r0[:3], r1[:3], r2[:3]
+                gram = (
+                    _dot(a, a) - 1.0,
+                    _dot(b, b) - 1.0,
+                    _dot(c, c) - 1.0,
+                    _dot(a, b),
+                    _dot(a, c),
+                    _dot(b, c),
+                )
+                det = (
+                    a[0] * (b[1] * c[2] - b[2] * c[1])
+                    - a[1] * (b[0] * c[2] - b[2] * c[0])
+                    + a[2] * (b[0] * c[1] - b[1] * c[0])
+                )
+                if max(abs(g) for g in gram) <= _ORTHO_TOL and det > 0:
+                    return T
+        return as_pose(T, name)
+
+    def _wrist(self, T: np.ndarray) -> np.ndarray:
+        return wrist_center(T, self.l_h)
+
+    # -- one θ1 ---------------------------------------------------------------------
+    def solve(self, T, theta1) -> np.ndarray:
+        """The solutions at θ1 within the limits: array (k, 7), k ∈ {0, 1, 2}.
+
+        Row order: branch σ = +1 first (θ2 = atan2(B, A) + acos(·)), then σ = −1. A θ1
+        outside θ1's limits, or at which the pose is out of reach or only reachable
+        outside the limits, gives k = 0 (use :meth:`intervals` to find feasible θ1).
+        """
+        T = self._pose(T)
+        if isinstance(theta1, (str, bytes)):
+            raise InvalidInput(f"theta1 must be a finite angle in radians, got {theta1!r}")
+        try:
+            th1 = float(theta1)
+        except (TypeError, ValueError):
+            raise InvalidInput(f"theta1 must be a finite angle in radians, got {theta1!r}") from None
+        if not math.isfinite(th1):
+            raise InvalidInput(f"theta1 must be a finite angle in radians, got {theta1!r}")
+        rows = T[:3].tolist()
+        R = [r[:3] for r in rows]
+        w = [rows[i][3] - self.l_h * rows[i][0] for i in range(3)]
+        sols = solve_scalar(self.lengths, self._lower_list, self._upper_list, w, R, th1)
+        return np.array(sols, dtype=float).reshape(len(sols), 7)
+
+    def solve_batch(self, Ts, theta1s) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorized :meth:`solve`: Ts (N, 4, 4), θ1s (N,) → q (N, 2, 7), ok (N, 2).
+
+        ``q[i, s]`` is branch s (0: σ = +1, 1: σ = −1) for pose i at θ1s[i]; ``ok[i, s]``
+        says it exists and is within the limits; where not ok, q is NaN.
+        """
+        Ts = as_matrix(Ts, (-1, 4, 4), "Ts")
+        th = as_vector(theta1s, Ts.shape[0], "theta1s")
+        R = Ts[:, :3, :3]
+        gram = np.einsum("nki,nkj->nij", R, R) - np.eye(3)
+        bad = (np.abs(gram).max(axis=(1, 2)) > _ORTHO_TOL) | (np.linalg.det(R) <= 0)
+        bad |= np.abs(Ts[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > _ORTHO_TOL
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise InvalidInput(
+                f"Ts[{i}] is not a rigid transform ({int(bad.sum())} of {len(Ts)} are not): "
+                "the rotation block must be orthonormal with det +1 and the last row (0, 0, 0, 1)"
+            )
+        q, exists, inlim = solve_arrays(self.lengths, self.lower, self.upper, self._wrist(Ts), R, th)
+        ok = exists & inlim.all(axis=-1)
+        q[~ok] = np.nan
+        return q, ok
+
+    # -- the whole redundancy -------------------------------------------------------
+    def scan(self, T) -> Scan:
+        """The θ1 grid of both branches and the refined per-branch intervals (see intervals)."""
+        T = self._pose(T)
+        return scan_theta1(self.lengths, self.lower, self.upper, self._wrist(T), T[:3, :3])
+
+    def intervals(self, T, *, branch: int | None = None) -> list[tuple[float, float]]:
+        """Feasible θ1 intervals [(lo, hi), ...] (rad, sorted) under all seven limits.
+
+        ``branch`` = +1 or −1 gives the intervals of that branch σ only; the default is
+        their union (θ1 values with at least one solution). An empty list means the
+        pose is unreachable within the limits. Method: :mod:`planner.ik.intervals`
+        (closed forms for reach, θ4 and θ2, scan + multi-section for θ3, θ5, θ6, θ7).
+        """
+        sc = self.scan(T)
+        if branch is None:
+            return sc.intervals()
+        if branch not in (1, -1):
+            raise InvalidInput(f"branch must be +1 or -1 (or None for both), got {branch!r}")
+        return list(sc.branch_intervals[0 if branch == 1 else 1])
+
+    def solve_all(self, T, *, per_interval: int = 9) -> np.ndarray:
+        """Feasible solutions spread over every interval of both branches: (m, 7).
+
+        ``per_interval`` evenly spaced θ1 per interval and branch, both ends included.
+        Raises :class:`Unreachable` when the pose has no solution within the limits.
+        """
+        if int(per_interval) < 1:
+            raise InvalidInput(f"per_interval must be ≥ 1, got {per_interval!r}")
+        T = self._pose(T)
+        sc = self.scan(T)
+        self._require(sc, T)
+        out = []
+        for s, ivs in enumerate(sc.branch_intervals):
+            for lo, hi in ivs:
+                th = np.linspace(lo, hi, int(per_interval)) if hi > lo else np.array([lo])
+                q, exists, inlim = solve_arrays(
+                    self.lengths, self.lower, self.upper, self._wrist(T), T[:3, :3], th
+                )
+                ok = exists[:, s] & inlim[:, s].all(axis=-1)
+                out.append(q[ok, s])
+        return np.concatenate(out, axis=0)
+
+    def nearest(self, T, q_ref, *, weights=None) -> np.ndarray:
+        """The feasible solution nearest to q_ref: argmin Σ_j w_j (q_j − q_ref,j)² (eq. 5 of
+        Hersch & Billard for w = 1), shape (7,).
+
+        Exact 1-D minimization over every interval and branch: the candidates are the
+        interval ends and every local minimum of the distance on the scan grid, each
+        refined by safeguarded Newton iterations (finite-difference derivatives of the
+        closed form, bracketed by the neighbouring grid points) to ~1e-12 rad in θ1.
+        ``nearest(fk(q), q)`` returns q except where θ4 ≈ 0 (stretched arm: only θ3 + θ5
+        is determined there). Raises :class:`Unreachable` when there is no solution.
+        """
+        T = self._pose(T)
+        q_ref = self.arm.check_q(q_ref, "q_ref")
+        wts = np.ones(7) if weights is None else as_vector(weights, 7, "weights")
+        if np.any(wts < 0) or not np.any(wts > 0):
+            raise InvalidInput("weights must be ≥ 0 with at least one > 0")
+        # q_ref itself solves T within the limits: it is the nearest (distance 0)
+        for sol in self.solve(T, q_ref[0]):
+            if np.max(np.abs(sol - q_ref)) <= _SAME_TOL:
+                return sol
+        sc = self.scan(T)
+        self._require(sc, T)
+        w, R = self._wrist(T), T[:3, :3]
+
+        def dist(th, s):
+            """D at θ (K, m) on branches s (K,); NaN where the branch does not exist."""
+            q, exists, _ = solve_arrays(self.lengths, self.lower, self.upper, w, R, th, clip=False)
+            rows = np.arange(len(s))
+            qs = q[rows, :, s]  # (K, m, 7)
+            d = (((qs - q_ref) ** 2) * wts).sum(axis=-1)
+            return np.where(exists[rows, :, s], d, np.nan)
+
+        cand_th, cand_s, br_lo, br_hi, iv_lo, iv_hi = [], [], [], [], [], []
+        d_grid = np.where(sc.ok, (((sc.q - q_ref) ** 2) * wts).sum(axis=-1), np.inf)
+        inf = np.array([np.inf])
+        for s, ivs in enumerate(sc.branch_intervals):
+            if not ivs:
+                continue
+            d = d_grid[:, s]
+            loc = np.isfinite(d) & (d <= np.concatenate([inf, d[:-1]])) & (d <= np.concatenate([d[1:], inf]))
+            idx = np.flatnonzero(loc[1:-1]) + 1
+            ends = np.array(ivs)
+            k = np.searchsorted(ends[:, 0], sc.theta[idx], side="right") - 1
+            keep = (k >= 0) & (sc.theta[idx] < ends[np.maximum(k, 0), 1])
+            idx, k = idx[keep], k[keep]
+            cand_th += ends.ravel().tolist() + sc.theta[idx].tolist()
+            br_lo += ends.ravel().tolist() + np.maximum(ends[k, 0], sc.theta[idx - 1]).tolist()
+            br_hi += ends.ravel().tolist() + np.minimum(ends[k, 1], sc.theta[idx + 1]).tolist()
+            cand_s += [s] * (ends.size + len(idx))
+            iv_lo += np.repeat(ends[:, 0], 2).tolist() + ends[k, 0].tolist()
+            iv_hi += np.repeat(ends[:, 1], 2).tolist() + ends[k, 1].tolist()
+        th = np.array(cand_th)
+        s_arr = np.array(cand_s)
+        th = _newton_min(dist, th, s_arr, np.array(br_lo), np.array(br_hi), np.array(iv_lo), np.array(iv_hi))
+        q, exists, inlim = solve_arrays(self.lengths, self.lower, self.upper, w, R, th)
+        rows = np.arange(len(th))
+        qs = q[rows, s_arr]
+        feas = exists[rows, s_arr] & inlim[rows, s_arr].all(axis=-1)
+        d = np.where(feas, (((qs - q_ref) ** 2) * wts).sum(axis=-1), np.inf)
+        return qs[int(np.argmin(d))].copy()
+
+    # -- failures -------------------------------------------------------------------
+    def _require(self, sc: Scan, T: np.ndarray) -> None:
+        if not (sc.branch_intervals[0] or sc.branch_intervals[1]):
+            raise Unreachable(self.why_unreachable(T))
+
+    def why_unreachable(self, T) -> str:
+        """A sentence saying why T has no solution: out of reach, or which joint limits."""
+        T = self._pose(T)
+        w, R = self._wrist(T), T[:3, :3]
+        th = np.linspace(-np.pi, np.pi, 3601)
+        q, exists, inlim = solve_arrays(self.lengths, self.lower, self.upper, w, R, th, clip=False)
+        if not exists.any():
+            ls, lu, lf = self.lengths
+            return (
+                f"hand pose out of reach: its wrist centre w = p − l_h·n = {np.round(w, 4).tolist()} m "
+                f"is at {np.linalg.norm(w):.4f} m from the base; no shoulder angle θ1 puts it within "
+                f"[|l_u − l_f|, l_u + l_f] = [{abs(lu - lf):.3f}, {lu + lf:.3f}] m of the shoulder point "
+                "with the elbow on its circle; move the target closer"
+            )
+        # violation (rad) of every joint for every existing solution, θ1 on the full circle
+        viol = np.maximum(self.lower - q, 0.0) + np.maximum(q - self.upper, 0.0)
+        viol = np.where(inlim, 0.0, viol)
+        total = np.where(exists, viol.sum(axis=-1), np.inf)
+        i, s = np.unravel_index(int(np.argmin(total)), total.shape)
+        names = self.arm.joint_names
+        parts = [
+            f"{names[j]} by {np.degrees(viol[i, s, j]):.2f}°" for j in range(7) if viol[i, s, j] > LIMIT_TOL
+        ]
+        always = [names[j] for j in range(7) if np.all(~inlim[..., j] | ~exists)]
+        tail = f"; {', '.join(always)} is outside its range for every solution" if always else ""
+        return (
+            "hand pose reachable only outside the joint limits: the least-violating solution "
+            f"(θ1 = {np.degrees(th[i]):.2f}°, branch σ = {1 if s == 0 else -1}) exceeds "
+            + ", ".join(parts)
+            + tail
+        )
+
+
+def _dot(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _newton_min(dist, th, s, lo, hi, iv_lo, iv_hi) -> np.ndarray:
+    """Safeguarded Newton on D(θ) within brackets [lo, hi], vectorized over candidates.
+
+    D' and D'' by central differences (step ``_FD_STEP``, smaller near the ends
+    [iv_lo, iv_hi] of the feasible interval, where the closed form can be √-singular);
+    a Newton step leaving the bracket, or a non-convex D, falls back to bisection of
+    the bracket on the sign of D'.
+    Candidates with lo == hi (interval ends) stay put.
+    """
+    th = th.copy()
+    active = hi > lo
+    for _ in range(_NEWTON_ITERS):
+        if not active.any():
+            break
+        idx = np.flatnonzero(active)
+        t = th[idx]
+        # the closed form is √-singular at reach boundaries: keep the stencil well inside
+        h = np.minimum(_FD_STEP, 0.1 * np.minimum(t - iv_lo[idx], iv_hi[idx] - t))
+        h = np.maximum(h, 1e-12)
+        pts = t[:, None] + h[:, None] * np.array([-1.0, 0.0, 1.0])
+        d = dist(pts, s[idx])
+        d1 = (d[:, 2] - d[:, 0]) / (2 * h)
+        d2 = (d[:, 2] - 2 * d[:, 1] + d[:, 0]) / (h * h)
+        a, b = lo[idx], hi[idx]
+        a = np.where(d1 > 0, a, np.where(d1 < 0, t, a))
+        b = np.where(d1 < 0, b, np.where(d1 > 0, t, b))
+        lo[idx], hi[idx] = a, b
+        with np.errstate(divide="ignore", invalid="ignore"):
+            newton = t - d1 / d2
+        good = np.isfinite(newton) & (d2 > 0) & (newton > a) & (newton < b)
+        new = np.where(good, newton, 0.5 * (a + b))
+        new = np.where(np.isfinite(d1), new, 0.5 * (a + b))
+        th[idx] = new
+        active[idx] = (np.abs(new - t) > 1e-13) & (b - a > 1e-13)
+    return th

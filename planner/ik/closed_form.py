@@ -1,0 +1,211 @@
+"""The closed-form IK of the ARMAR arm at a fixed redundancy θ1 (Asfour & Dillmann, corrected).
+
+Given the hand pose T = (n o a p) and θ1 (rad), with lengths l_s, l_u, l_f, l_h (m):
+
+* wrist (eq. 4):            w = p − l_h n
+* shoulder point (ERRATA):  S = l_s (c1, s1, 0)
+* elbow (ERRATA, θ1 route): cos θ4 = (‖w − S‖² − l_u² − l_f²) / (2 l_u l_f), θ4 ≥ 0
+* shoulder (ERRATA):        θ2 = atan2(B, A) + σ acos(k / √(A² + B²)),  σ = ±1,
+                            A = c1 w_x + s1 w_y − l_s,  B = −w_z,
+                            k = (‖w − S‖² + l_u² − l_f²) / (2 l_u)
+                            (k = u·(w − S), u = (c1c2, s1c2, −s2) the upper-arm direction)
+* humeral rotation:         θ3 = atan2(f·x2, −f·y2), f = (w − E)/l_f the forearm direction,
+                            E = S + l_u u the elbow, x2 = (s2c1, s2s1, c2), y2 = (s1, −c1, 0)
+                            the axes of DH frame 2 (f·x2 = s4 s3, f·y2 = −s4 c3);
+                            this is eq. 20 written with the forearm instead of o'.
+* wrist (eqs 15, 22–25 with the errata): M = R04ᵀ R = (n'' o'' a''),
+                            θ5 = atan2(−o''_y, −o''_x)   (the root with cos θ6 > 0),
+                            θ6 = atan2(−o''_z, −c5 o''_x − s5 o''_y),
+                            θ7 = atan2(−s5 n''_x + c5 n''_y, s5 a''_x − c5 a''_y).
+
+θ4 ∈ [0°, 145°] takes the + root of the cosine, θ6 ∈ [−45°, 45°] forces the cos θ6 > 0
+root of θ5 (ERRATA, eq. 23), θ1 = atan2(p'_y, p'_x) is unique (ERRATA, eq. 17): at a
+fixed θ1 there are therefore at most two solutions, σ = +1 and σ = −1. Every angle is
+wrapped into [lower − tol, lower − tol + 2π) and then tested against the upper limit
+(θ3 and θ5 span more than a half-turn; ERRATA), accepted ones are clipped into the
+limits. Branch index 0 is σ = +1, index 1 is σ = −1.
+
+Two implementations of the same equations: :func:`solve_scalar` (plain ``math``, for
+single calls) and :func:`solve_arrays` (NumPy, broadcast over any number of poses and
+θ1 values: batches, interval scans).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["LIMIT_TOL", "solve_scalar", "solve_arrays", "wrist_center"]
+
+LIMIT_TOL = 1e-10  # rad: a joint this close outside its limit counts as within (and is clipped)
+_EPS = 1e-12  # slack on |cos| ≤ 1 before a pose counts as out of reach at this θ1
+_TWO_PI = 2.0 * math.pi
+
+
+def wrist_center(T: np.ndarray, l_h: float) -> np.ndarray:
+    """Eq. 4: w = p − l_h n, for T (..., 4, 4) → (..., 3)."""
+    return T[..., :3, 3] - l_h * T[..., :3, 0]
+
+
+def solve_scalar(lengths, lower, upper, w, R, th1: float) -> list[list[float]]:
+    """Solutions within the limits at θ1 for one pose: a list of 0–2 lists of 7 angles.
+
+    ``lengths`` = (l_s, l_u, l_f); ``lower``/``upper`` sequences of 7 floats; ``w`` the
+    wrist (3 floats); ``R`` the hand rotation as nested 3×3 floats (rows).
+    """
+    ls, lu, lf = lengths
+    tol = LIMIT_TOL
+    if th1 < lower[0] - tol or th1 > upper[0] + tol:
+        return []
+    th1 = min(max(th1, lower[0]), upper[0])
+    c1, s1 = math.cos(th1), math.sin(th1)
+    wx, wy, wz = w
+    vx, vy = wx - ls * c1, wy - ls * s1
+    d2 = vx * vx + vy * vy + wz * wz
+    c4 = (d2 - lu * lu - lf * lf) / (2.0 * lu * lf)
+    a_ = c1 * wx + s1 * wy - ls
+    b_ = -wz
+    rr = math.hypot(a_, b_)
+    k = (d2 + lu * lu - lf * lf) / (2.0 * lu)
+    if rr == 0.0 or abs(k) > rr * (1.0 + _EPS) or c4 > 1.0 + _EPS:
+        return []
+    c4 = max(-1.0, min(1.0, c4))
+    th4 = math.acos(c4)
+    if th4 > upper[3] + tol:
+        return []
+    s4 = math.sqrt(max(0.0, 1.0 - c4 * c4))
+    gamma = math.atan2(b_, a_)
+    delta = math.acos(max(-1.0, min(1.0, k / rr)))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    out = []
+    for th2 in (gamma + delta, gamma - delta):
+        th2 = _wrap(th2, lower[1])
+        if th2 > upper[1] + tol:
+            continue
+        c2, s2 = math.cos(th2), math.sin(th2)
+        # upper arm u = z2, elbow E = S + l_u u, forearm direction f = (w − E) / l_f
+        ux, uy, uz = c1 * c2, s1 * c2, -s2
+        fx, fy, fz = (vx - lu * ux) / lf, (vy - lu * uy) / lf, (wz - lu * uz) / lf
+        x2x, x2y, x2z = s2 * c1, s2 * s1, c2
+        th3 = _wrap(math.atan2(fx * x2x + fy * x2y + fz * x2z, -(fx * s1 - fy * c1)), lower[2])
+        if th3 > upper[2] + tol:
+            continue
+        c3, s3 = math.cos(th3), math.sin(th3)
+        # frame 3 axes X3 = −s3 x2 + c3 y2, Y3 = z2, Z3 = c3 x2 + s3 y2 (y2 = (s1, −c1, 0))
+        X3x, X3y, X3z = -s3 * x2x + c3 * s1, -s3 * x2y - c3 * c1, -s3 * x2z
+        Z3x, Z3y, Z3z = c3 * x2x + s3 * s1, c3 * x2y - s3 * c1, c3 * x2z
+        # frame 4 axes X4 = c4 X3 + s4 u, Y4 = −Z3, Z4 = −s4 X3 + c4 u
+        X4x, X4y, X4z = c4 * X3x + s4 * ux, c4 * X3y + s4 * uy, c4 * X3z + s4 * uz
+        Z4x, Z4y, Z4z = -s4 * X3x + c4 * ux, -s4 * X3y + c4 * uy, -s4 * X3z + c4 * uz
+        # M = R04ᵀ R: row i = axis i of frame 4 · the columns of R
+        nx = X4x * r00 + X4y * r10 + X4z * r20
+        ox = X4x * r01 + X4y * r11 + X4z * r21
+        ax = X4x * r02 + X4y * r12 + X4z * r22
+        ny = -(Z3x * r00 + Z3y * r10 + Z3z * r20)
+        oy = -(Z3x * r01 + Z3y * r11 + Z3z * r21)
+        ay = -(Z3x * r02 + Z3y * r12 + Z3z * r22)
+        oz = Z4x * r01 + Z4y * r11 + Z4z * r21
+        th5 = math.atan2(-oy, -ox)
+        c5, s5 = math.cos(th5), math.sin(th5)
+        th5 = _wrap(th5, lower[4])
+        if th5 > upper[4] + tol:
+            continue
+        th6 = math.atan2(-oz, -c5 * ox - s5 * oy)
+        if th6 < lower[5] - tol or th6 > upper[5] + tol:
+            continue
+        th7 = math.atan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay)
+        if th7 < lower[6] - tol or th7 > upper[6] + tol:
+            continue
+        q = [th1, th2, th3, th4, th5, th6, th7]
+        out.append([min(max(v, lo), hi) for v, lo, hi in zip(q, lower, upper, strict=True)])
+    return out
+
+
+def _wrap(x: float, lo: float) -> float:
+    """x wrapped into [lo − tol, lo − tol + 2π)."""
+    return lo - LIMIT_TOL + (x - lo + LIMIT_TOL) % _TWO_PI
+
+
+def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True):
+    """Vectorized closed form: w (..., 3), R (..., 3, 3), θ1 (...) broadcast together.
+
+    Returns
+    -------
+    q : ndarray (..., 2, 7)
+        Both branches (index 0: σ = +1, 1: σ = −1), angles wrapped into the joint
+        ranges (clipped into the limits where within ``LIMIT_TOL`` when ``clip``);
+        NaN where the branch does not exist at that θ1.
+    exists : ndarray (..., 2) bool
+        The branch exists (the pose is reachable at that θ1, limits ignored).
+    inlim : ndarray (..., 2, 7) bool
+        Joint j of that branch is within its limits (± ``LIMIT_TOL``).
+    """
+    ls, lu, lf = lengths
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    tol = LIMIT_TOL
+    wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
+    th1 = np.asarray(th1, dtype=float)
+    shape = np.broadcast_shapes(wx.shape, th1.shape)
+    c1, s1 = np.cos(th1), np.sin(th1)
+    vx, vy = wx - ls * c1, wy - ls * s1
+    d2 = vx * vx + vy * vy + wz * wz
+    c4 = (d2 - lu * lu - lf * lf) / (2.0 * lu * lf)
+    a_ = c1 * wx + s1 * wy - ls
+    b_ = -wz
+    rr = np.hypot(a_, b_)
+    k = (d2 + lu * lu - lf * lf) / (2.0 * lu)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = k / rr
+    exists1 = (np.abs(k) <= rr * (1.0 + _EPS)) & (rr > 0.0) & (c4 <= 1.0 + _EPS)
+    c4 = np.clip(c4, -1.0, 1.0)
+    th4 = np.arccos(c4)
+    s4 = np.sqrt(1.0 - c4 * c4)
+    gamma = np.arctan2(b_, a_)
+    delta = np.arccos(np.clip(np.nan_to_num(ratio), -1.0, 1.0))
+    sig = np.array([1.0, -1.0])
+    ex = lambda x: np.asarray(x)[..., None]  # noqa: E731 - broadcast over the branch axis
+    th2 = _wrap_arr(ex(gamma) + sig * ex(delta), lower[1])
+    c2, s2 = np.cos(th2), np.sin(th2)
+    c1b, s1b, c4b, s4b = ex(c1), ex(s1), ex(c4), ex(s4)
+    ux, uy, uz = c1b * c2, s1b * c2, -s2
+    fx, fy, fz = (ex(vx) - lu * ux) / lf, (ex(vy) - lu * uy) / lf, (ex(wz) - lu * uz) / lf
+    x2x, x2y, x2z = s2 * c1b, s2 * s1b, c2
+    th3 = _wrap_arr(np.arctan2(fx * x2x + fy * x2y + fz * x2z, -(fx * s1b - fy * c1b)), lower[2])
+    c3, s3 = np.cos(th3), np.sin(th3)
+    X3x, X3y, X3z = -s3 * x2x + c3 * s1b, -s3 * x2y - c3 * c1b, -s3 * x2z
+    Z3x, Z3y, Z3z = c3 * x2x + s3 * s1b, c3 * x2y - s3 * c1b, c3 * x2z
+    X4x, X4y, X4z = c4b * X3x + s4b * ux, c4b * X3y + s4b * uy, c4b * X3z + s4b * uz
+    Z4x, Z4y, Z4z = -s4b * X3x + c4b * ux, -s4b * X3y + c4b * uy, -s4b * X3z + c4b * uz
+    r = [[ex(R[..., i, j]) for j in range(3)] for i in range(3)]
+    nx = X4x * r[0][0] + X4y * r[1][0] + X4z * r[2][0]
+    ox = X4x * r[0][1] + X4y * r[1][1] + X4z * r[2][1]
+    ax = X4x * r[0][2] + X4y * r[1][2] + X4z * r[2][2]
+    ny = -(Z3x * r[0][0] + Z3y * r[1][0] + Z3z * r[2][0])
+    oy = -(Z3x * r[0][1] + Z3y * r[1][1] + Z3z * r[2][1])
+    ay = -(Z3x * r[0][2] + Z3y * r[1][2] + Z3z * r[2][2])
+    oz = Z4x * r[0][1] + Z4y * r[1][1] + Z4z * r[2][1]
+    th5 = np.arctan2(-oy, -ox)
+    c5, s5 = np.cos(th5), np.sin(th5)
+    th5 = _wrap_arr(th5, lower[4])
+    th6 = np.arctan2(-oz, -c5 * ox - s5 * oy)
+    th7 = np.arctan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay)
+    q = np.empty(shape + (2, 7))
+    q[..., 0] = ex(th1)
+    q[..., 1] = th2
+    q[..., 2] = th3
+    q[..., 3] = ex(th4)
+    q[..., 4] = th5
+    q[..., 5] = th6
+    q[..., 6] = th7
+    inlim = (q >= lower - tol) & (q <= upper + tol)
+    exists = np.broadcast_to(ex(exists1), shape + (2,))
+    if clip:
+        np.clip(q, lower, upper, out=q)
+    q[~exists] = np.nan
+    return q, exists, inlim
+
+
+def _wrap_arr(x: np.ndarray, lo: float) -> np.ndarray:
+    return lo - LIMIT_TOL + np.mod(x - lo + LIMIT_TOL, _TWO_PI)

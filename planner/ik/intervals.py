@@ -1,0 +1,183 @@
+"""Feasible intervals of the redundancy θ1 of the ARMAR arm under all seven joint limits.
+
+With the wrist w = p − l_h n fixed by the hand pose, write ψ = atan2(w_y, w_x),
+ρ = √(w_x² + w_y²) and c = cos(θ1 − ψ). Everything that joints 1, 2 and 4 require is an
+algebraic condition on c (ERRATA, "a better redundancy parameter"):
+
+* **reach** — the elbow circle of radius l_u about S = l_s(c1, s1, 0) in the vertical
+  plane of θ1 meets the sphere of radius l_f about w iff k² ≤ A² + B², with
+  k = (K0 − 2 l_s ρ c) / (2 l_u), K0 = ρ² + l_s² + w_z² + l_u² − l_f², A = ρc − l_s,
+  B = −w_z: a quadratic inequality in c,
+
+      ρ²(l_s²/l_u² − 1) c² + l_s ρ (2 − K0/l_u²) c + K0²/(4 l_u²) − l_s² − w_z² ≤ 0;
+
+* **θ4 ≤ θ4max** — ‖w − S‖² = ρ² − 2 l_s ρ c + l_s² + w_z² ≤ l_u² + l_f² + 2 l_u l_f cos θ4max,
+  linear in c (θ4 ≥ 0 always holds: θ4 is an arccosine);
+* **θ2 = ±90° events** — the upper arm is vertical, u = (0, 0, ∓1), iff k = ∓w_z:
+  c = (K0 ± 2 l_u w_z) / (2 l_s ρ), linear in c; between two events θ2 stays on one side
+  of its limits (its range is exactly a half-turn);
+* **θ1's own limits**.
+
+Each root c ∈ [−1, 1] gives two breakpoints θ1 = ψ ± acos c. The limits of θ3, θ5, θ6
+and θ7 have no such closed form. So: the closed-form breakpoints and a uniform grid of
+step ≤ π/``n_scan`` (at least 3 points between consecutive breakpoints) are evaluated
+at once by :func:`planner.ik.closed_form.solve_arrays`, for both branches σ = ±1; every
+change of feasibility between neighbouring points is then refined by vectorized
+multi-section (33 sub-intervals per round, i.e. bisection 5 bits at a time) until the
+bracket is below 1e-13 rad. Interval ends at the closed-form events are exact (the
+grid contains them); the others are exact to ~1e-13 rad. A feasible window narrower
+than the grid step (≈ 2.6 mrad by default) that does not contain a closed-form
+breakpoint can be missed: that is the limit of the scan.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.ik.closed_form import solve_arrays
+
+__all__ = ["Scan", "scan_theta1", "closed_form_breakpoints", "merge_intervals"]
+
+N_SCAN = 1200  # grid points over the full θ1 range (π rad for Table I)
+_SECTIONS = 33
+_BRACKET_TOL = 1e-13
+_MAX_ROUNDS = 16  # 33¹⁶ ≫ π / 1e-13: never reached unless the bracket stops shrinking
+
+
+@dataclass(frozen=True)
+class Scan:
+    """Grid evaluation of both branches and the refined feasible intervals.
+
+    theta : (M,) sorted θ1 grid (closed-form breakpoints included); q : (M, 2, 7);
+    ok : (M, 2) feasible within all limits; branch_intervals : two lists (σ = +1, −1)
+    of (lo, hi) in rad.
+    """
+
+    theta: np.ndarray
+    q: np.ndarray
+    ok: np.ndarray
+    branch_intervals: tuple[list[tuple[float, float]], list[tuple[float, float]]]
+
+    def intervals(self) -> list[tuple[float, float]]:
+        """θ1 intervals where at least one branch is feasible (union of both)."""
+        return merge_intervals(self.branch_intervals[0] + self.branch_intervals[1])
+
+
+def closed_form_breakpoints(lengths, lower, upper, w) -> np.ndarray:
+    """θ1 values (sorted, within θ1's limits, the limits included) of the reach, θ4 and θ2 events."""
+    ls, lu, lf = lengths
+    wx, wy, wz = (float(v) for v in w)
+    rho = math.hypot(wx, wy)
+    lo1, hi1 = float(lower[0]), float(upper[0])
+    cs = []
+    if rho > 1e-12:
+        k0 = rho * rho + ls * ls + wz * wz + lu * lu - lf * lf
+        a2 = rho * rho * (ls * ls / (lu * lu) - 1.0)
+        a1 = ls * rho * (2.0 - k0 / (lu * lu))
+        a0 = k0 * k0 / (4.0 * lu * lu) - ls * ls - wz * wz
+        cs.extend(_quadratic_roots(a2, a1, a0))
+        d2max = lu * lu + lf * lf + 2.0 * lu * lf * math.cos(float(upper[3]))
+        cs.append((rho * rho + ls * ls + wz * wz - d2max) / (2.0 * ls * rho))
+        cs.append((k0 + 2.0 * lu * wz) / (2.0 * ls * rho))
+        cs.append((k0 - 2.0 * lu * wz) / (2.0 * ls * rho))
+    psi = math.atan2(wy, wx)
+    pts = [lo1, hi1]
+    for c in cs:
+        if -1.0 <= c <= 1.0:
+            a = math.acos(c)
+            for th in (psi + a, psi - a):
+                th = (th + math.pi) % (2.0 * math.pi) - math.pi
+                if lo1 < th < hi1:
+                    pts.append(th)
+    return np.unique(np.array(pts))
+
+
+def _quadratic_roots(a2: float, a1: float, a0: float) -> list[float]:
+    scale = max(abs(a2), abs(a1), abs(a0))
+    if scale == 0.0:
+        return []
+    if abs(a2) <= 1e-14 * scale:
+        return [] if abs(a1) <= 1e-14 * scale else [-a0 / a1]
+    disc = a1 * a1 - 4.0 * a2 * a0
+    if disc < 0.0:
+        return []
+    sq = math.sqrt(disc)
+    # numerically stable pair
+    t = -0.5 * (a1 + math.copysign(sq, a1))
+    roots = [t / a2]
+    if t != 0.0:
+        roots.append(a0 / t)
+    return roots
+
+
+def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN) -> Scan:
+    """Evaluate both branches on the θ1 grid and refine every feasibility change."""
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    bps = closed_form_breakpoints(lengths, lower, upper, w)
+    step = (upper[0] - lower[0]) / n_scan
+    pieces = [bps[:1]]
+    for a, b in zip(bps[:-1], bps[1:], strict=True):
+        m = max(3, int(math.ceil((b - a) / step)))
+        pieces.append(np.linspace(a, b, m + 1)[1:])
+    theta = np.concatenate(pieces)
+    q, exists, inlim = solve_arrays(lengths, lower, upper, w, R, theta)
+    ok = exists & inlim.all(axis=-1)
+    branch = tuple(_refine(lengths, lower, upper, w, R, theta, ok[:, s], s) for s in (0, 1))
+    return Scan(theta=theta, q=q, ok=ok, branch_intervals=branch)
+
+
+def _refine(lengths, lower, upper, w, R, theta, ok, s) -> list[tuple[float, float]]:
+    """Intervals of one branch: runs of feasible grid points, ends refined by multi-section."""
+    if not ok.any():
+        return []
+    okp = np.concatenate([[False], ok, [False]])
+    starts = np.flatnonzero(okp[1:-1] & ~okp[:-2])  # first feasible point of each run
+    ends = np.flatnonzero(okp[1:-1] & ~okp[2:])  # last feasible point of each run
+    lo = theta[starts].copy()
+    hi = theta[ends].copy()
+    # brackets (good, bad): the lower end of a run moves left, the upper end right
+    left = starts > 0
+    right = ends < len(theta) - 1
+    good = np.concatenate([theta[starts[left]], theta[ends[right]]])
+    bad = np.concatenate([theta[starts[left] - 1], theta[ends[right] + 1]])
+    if good.size:
+        good = _multisection(lengths, lower, upper, w, R, good, bad, s)
+        n_left = int(left.sum())
+        lo[left] = good[:n_left]
+        hi[right] = good[n_left:]
+    return [(float(a), float(b)) for a, b in zip(lo, hi, strict=True)]
+
+
+def _multisection(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
+    """Shrink brackets (good feasible, bad infeasible) to < 1e-13 rad; returns the good ends."""
+    frac = np.arange(1, _SECTIONS) / _SECTIONS
+    for _ in range(_MAX_ROUNDS):
+        if np.max(np.abs(bad - good)) <= _BRACKET_TOL:
+            break
+        pts = good[:, None] + (bad - good)[:, None] * frac  # (K, 32) from the good side
+        _, exists, inlim = solve_arrays(lengths, lower, upper, w, R, pts)
+        ok = exists[..., s] & inlim[..., s, :].all(axis=-1)
+        # first infeasible section point: the feasibility change lies just before it
+        rows = np.arange(len(good))
+        all_ok = ok.all(axis=1)
+        first_bad = np.argmin(ok, axis=1)
+        before = np.where(first_bad > 0, pts[rows, np.maximum(first_bad - 1, 0)], good)
+        new_good = np.where(all_ok, pts[:, -1], before)
+        new_bad = np.where(all_ok, bad, pts[rows, first_bad])
+        good, bad = new_good, new_bad
+    return good
+
+
+def merge_intervals(intervals) -> list[tuple[float, float]]:
+    """Union of closed intervals, sorted: [(lo, hi), ...]."""
+    out: list[list[float]] = []
+    for lo, hi in sorted(intervals):
+        if out and lo <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], hi)
+        else:
+            out.append([lo, hi])
+    return [(a, b) for a, b in out]
