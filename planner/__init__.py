@@ -1,6 +1,6 @@
 """planner: optimization-based motion planning of redundant robot arms."""
 
-from planner import ik, kinematics, robots
+from planner import ik, kinematics, metrics, problems, robots
 from planner.errors import InvalidInput, PlannerError, ProblemFileError, SolverError, Unreachable
 from planner.trajectory import Trajectory
 
@@ -13,6 +13,8 @@ __all__ = [
     "Trajectory",
     "ik",
     "kinematics",
+    "metrics",
+    "problems",
     "robots",
 ]
 __version__ = "0.1.0"

@@ -1,0 +1,380 @@
+"""Figures of reaches and comparisons (matplotlib, Agg backend: files, no window).
+
+Every function returns a :class:`matplotlib.figure.Figure`; :func:`save` writes one
+atomically. Trajectories are :class:`planner.Trajectory`; hand positions in metres are
+drawn in centimetres, joint angles in degrees.
+
+* :func:`hand_paths` — hand paths per controller, 3-D and the three projections, with the
+  start and target(s) (Hersch & Billard Figs 5, 6, 9 left);
+* :func:`joints` — joint angles over time with the out-of-limit bands shaded (Fig. 7);
+* :func:`speed_profiles` — hand speed against the bell-shaped minimum-jerk profile
+  v(t) = (D/T)·30 s²(1 − s)², s = t/T, of the same distance D and duration T;
+* :func:`weight_ratio` — eq. 12's ratio w^x/w^θ_i: the curve (Fig. 3 left) and its
+  evolution over a rollout (Fig. 3 right);
+* :func:`bars` — hand squared jerk and optimality gap per controller (cf. Fig. 8);
+* :func:`joint_velocities` — joint velocities with the target switches marked (Fig. 9 right);
+* :func:`ik_intervals` — the feasible θ1 intervals of a pose and the human-like choice;
+* :func:`follow` — desired and generated hand coordinates over time (Asfour & Dillmann Fig. 8).
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from planner._atomic import atomic_path  # noqa: E402
+
+__all__ = [
+    "save",
+    "hand_paths",
+    "joints",
+    "speed_profiles",
+    "weight_ratio",
+    "bars",
+    "joint_velocities",
+    "ik_intervals",
+    "follow",
+    "problem_figures",
+]
+
+_CM = 100.0
+
+
+def _colors(names):
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    return {name: cycle[i % len(cycle)] for i, name in enumerate(names)}
+
+
+def save(fig, path) -> str:
+    """Write ``fig`` to ``path`` (PNG by default) atomically and close it."""
+    path = str(path)
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
+    plt.close(fig)
+    return path
+
+
+def hand_paths(trajs: dict, *, targets=(), start=None, title: str = ""):
+    """Hand paths of ``trajs`` {name: Trajectory}: a 3-D view and the x–y, x–z, y–z
+    projections [cm]; ``targets`` (k, 3) [m] drawn as numbered squares, ``start`` (3,)."""
+    fig = plt.figure(figsize=(11, 8.5))
+    ax3 = fig.add_subplot(2, 2, 1, projection="3d")
+    planes = [(0, 1, "x", "y"), (0, 2, "x", "z"), (1, 2, "y", "z")]
+    axes = [fig.add_subplot(2, 2, k + 2) for k in range(3)]
+    colors = _colors(trajs)
+    targets = np.atleast_2d(np.asarray(targets, dtype=float)) if len(targets) else np.zeros((0, 3))
+    for name, traj in trajs.items():
+        x = traj.x * _CM
+        ax3.plot(x[:, 0], x[:, 1], x[:, 2], color=colors[name], label=name, lw=1.6)
+        for ax, (i, j, _, _) in zip(axes, planes, strict=True):
+            ax.plot(x[:, i], x[:, j], color=colors[name], lw=1.6, label=name)
+    marks = []
+    if start is not None:
+        marks.append(("start", np.asarray(start) * _CM, "o"))
+    for k, t in enumerate(targets):
+        marks.append((f"target {k + 1}" if len(targets) > 1 else "target", t * _CM, "s"))
+    for label, p, marker in marks:
+        ax3.scatter(*p, color="k", marker=marker, s=40)
+        for ax, (i, j, _, _) in zip(axes, planes, strict=True):
+            ax.scatter(p[i], p[j], color="k", marker=marker, s=40, zorder=5)
+            ax.annotate(label, (p[i], p[j]), textcoords="offset points", xytext=(5, 5), fontsize=8)
+    for ax, (_, _, a, b) in zip(axes, planes, strict=True):
+        ax.set_xlabel(f"{a} [cm]")
+        ax.set_ylabel(f"{b} [cm]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+    ax3.set_xlabel("x [cm]")
+    ax3.set_ylabel("y [cm]")
+    ax3.set_zlabel("z [cm]")
+    ax3.set_title("hand paths (3-D)")
+    axes[0].legend(fontsize=8, loc="best")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def joints(trajs: dict, arm, *, title: str = "", switch_times=()):
+    """Joint angles [deg] over time per joint; the bands beyond the joint limits are
+    shaded red, the limits drawn as lines."""
+    n = arm.n
+    cols = 2 if n > 3 else 1
+    rows = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(11, 2.3 * rows + 0.6), squeeze=False, sharex=True)
+    colors = _colors(trajs)
+    lo, hi = np.degrees(arm.lower), np.degrees(arm.upper)
+    for i in range(rows * cols):
+        ax = axes.flat[i]
+        if i >= n:
+            ax.set_visible(False)
+            continue
+        span = hi[i] - lo[i]
+        vals = [np.degrees(t.q[:, i]) for t in trajs.values()]
+        ymin = min(lo[i] - 0.08 * span, *(v.min() for v in vals))
+        ymax = max(hi[i] + 0.08 * span, *(v.max() for v in vals))
+        ax.axhspan(ymin - span, lo[i], color="tab:red", alpha=0.15, lw=0)
+        ax.axhspan(hi[i], ymax + span, color="tab:red", alpha=0.15, lw=0)
+        ax.axhline(lo[i], color="tab:red", lw=0.8)
+        ax.axhline(hi[i], color="tab:red", lw=0.8)
+        for (name, traj), v in zip(trajs.items(), vals, strict=True):
+            ax.plot(traj.t, v, color=colors[name], lw=1.4, label=name)
+        for ts in switch_times:
+            ax.axvline(ts, color="0.4", ls=":", lw=1)
+        ax.set_ylim(ymin, ymax)
+        ax.set_ylabel(f"{arm.joint_names[i]} [deg]")
+        ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    axes.flat[0].legend(fontsize=8, loc="best")
+    fig.suptitle(title or "joint angles (shaded: beyond the joint limits)")
+    fig.tight_layout()
+    return fig
+
+
+def _bell(t: np.ndarray, distance: float, duration: float) -> np.ndarray:
+    s = np.clip((t - t[0]) / duration, 0.0, 1.0)
+    return distance / duration * 30.0 * s**2 * (1.0 - s) ** 2
+
+
+def speed_profiles(trajs: dict, *, title: str = ""):
+    """Left: hand speed ‖ẋ‖ [cm/s] over time, each with (dashed) the minimum-jerk bell of
+    the same straight-line distance and duration. Right: speed / peak against t / T,
+    with the bell 30 s²(1 − s)² / 1.875."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    colors = _colors(trajs)
+    for name, traj in trajs.items():
+        v = np.linalg.norm(np.gradient(traj.x, traj.t, axis=0), axis=1) * _CM
+        dist = float(np.linalg.norm(traj.x[-1] - traj.x[0])) * _CM
+        a.plot(traj.t, v, color=colors[name], lw=1.5, label=name)
+        a.plot(traj.t, _bell(traj.t, dist, traj.duration), color=colors[name], lw=1, ls="--")
+        if v.max() > 0:
+            b.plot((traj.t - traj.t[0]) / traj.duration, v / v.max(), color=colors[name], lw=1.5, label=name)
+    s = np.linspace(0, 1, 200)
+    b.plot(s, 30 * s**2 * (1 - s) ** 2 / 1.875, color="k", ls="--", lw=1.5, label="minimum jerk")
+    a.set_xlabel("t [s]")
+    a.set_ylabel("hand speed [cm/s]")
+    a.set_title("speed (dashed: minimum-jerk bell, same distance and duration)", fontsize=9)
+    b.set_xlabel("t / T")
+    b.set_ylabel("speed / peak speed")
+    b.set_title("normalized profiles", fontsize=9)
+    for ax in (a, b):
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def _ratio_series(traj):
+    for key, value in traj.extras.items():
+        if "ratio" in key:
+            return key, value
+    return None, None
+
+
+def weight_ratio(traj, arm, *, gamma: float | None = None, title: str = ""):
+    """Eq. 12 (Hersch & Billard Fig. 3). Left: w^x / w^θ_i against the normalized joint
+    position (θ − θ_min)/(θ_max − θ_min). Right: the ratio of each joint over the
+    rollout ``traj`` (its ``extras`` series whose name contains ``ratio``, else eq. 12
+    recomputed from ``traj.q`` with ``gamma``)."""
+    from planner.control.weights import jla_ratio
+
+    key, series = _ratio_series(traj)
+    g = gamma if gamma is not None else traj.info.get("gamma", 1.0)
+    if series is None:
+        series = np.array([jla_ratio(q, arm.lower, arm.upper, g) for q in traj.q])
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    u = np.linspace(0, 1, 300)
+    a.plot(u, jla_ratio(arm.lower + u[:, None] * (arm.upper - arm.lower), arm.lower, arm.upper, g)[:, 0], "k")
+    a.set_xlabel("(θ − θ_min) / (θ_max − θ_min)")
+    a.set_ylabel("w^x / w^θ")
+    a.set_title(f"eq. 12, γ = {g:g}", fontsize=9)
+    for i in range(series.shape[1]):
+        b.plot(traj.t, series[:, i], lw=1.5, label=arm.joint_names[i])
+    b.set_xlabel("t [s]")
+    b.set_ylabel("w^x / w^θ_i")
+    b.set_title("over the rollout" + (f" ({key})" if key else " (eq. 12 from q)"), fontsize=9)
+    b.legend(fontsize=8, ncol=2)
+    for ax in (a, b):
+        ax.grid(True, alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def bars(records: list, *, title: str = ""):
+    """Hand squared jerk [m²/s⁵] (log scale) and optimality gap per row, from
+    :func:`planner.report.records` of one problem."""
+    names = [r["controller"] for r in records]
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 0.5 * len(names) + 2.2))
+    colors = _colors(names)
+    y = np.arange(len(names))
+    jerk = [r["jerk"] for r in records]
+    a.barh(y, jerk, color=[colors[n] for n in names])
+    a.set_xscale("log")
+    a.set_xlabel("hand squared jerk ∫‖x⃛‖² dt [m²/s⁵]")
+    gaps = [r["gap"] if r["gap"] is not None else np.nan for r in records]
+    b.barh(y, gaps, color=[colors[n] for n in names])
+    b.set_xlabel("optimality gap J / J* − 1")
+    finite = [g for g in gaps if np.isfinite(g)]
+    if finite and max(finite) > 20:  # gaps spanning decades: linear near 0, log beyond 0.1
+        b.set_xscale("symlog", linthresh=0.1)
+    for k, g in enumerate(gaps):
+        b.annotate(
+            "–" if not np.isfinite(g) else f"{g:.3g}",
+            (0 if not np.isfinite(g) else g, k),
+            xytext=(3, -3),
+            textcoords="offset points",
+            fontsize=8,
+        )
+    for ax in (a, b):
+        ax.set_yticks(y, names)
+        ax.invert_yaxis()
+        ax.grid(True, axis="x", alpha=0.3)
+    b.tick_params(labelleft=False)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def joint_velocities(traj, arm, *, switch_times=(), title: str = ""):
+    """Joint velocities [deg/s] over time, the target switches as vertical bars
+    (Hersch & Billard Fig. 9 right)."""
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for i in range(arm.n):
+        ax.plot(traj.t, np.degrees(traj.qd[:, i]), lw=1.5, label=arm.joint_names[i])
+    for ts in switch_times:
+        ax.axvline(ts, color="k", lw=1)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("joint velocity [deg/s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "joint velocities (bars: target switches)")
+    fig.tight_layout()
+    return fig
+
+
+def ik_intervals(ik, T, *, chosen=None, posture=None, samples: int = 721, title: str = ""):
+    """The redundancy of the ARMAR IK for pose ``T``: over θ1 ∈ [θ1_min, θ1_max], the
+    feasible intervals (green bands, :meth:`ArmarIK.intervals`) and, for each branch, the
+    distance ‖q(θ1) − posture‖ [deg] of the solutions to ``posture`` (7,) (e.g. the
+    Soechting–Flanders posture); ``chosen`` (7,) (e.g. :meth:`ArmarIK.humanlike`) marked."""
+    arm = ik.arm if hasattr(ik, "arm") else None
+    lo = arm.lower[0] if arm is not None else -np.pi / 2
+    hi = arm.upper[0] if arm is not None else np.pi / 2
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for k, (a, b) in enumerate(ik.intervals(T)):
+        ax.axvspan(
+            np.degrees(a),
+            np.degrees(b),
+            color="tab:green",
+            alpha=0.2,
+            lw=0,
+            label="feasible θ1" if k == 0 else None,
+        )
+    if posture is not None:
+        th = np.linspace(lo, hi, samples)
+        q, ok = ik.solve_batch(np.repeat(np.asarray(T)[None], samples, axis=0), th)
+        for br in range(q.shape[1]):
+            d = np.degrees(np.linalg.norm(q[:, br] - posture, axis=1))
+            d[~ok[:, br]] = np.nan
+            ax.plot(np.degrees(th), d, lw=1.5, label=f"branch {br + 1}: ‖q − posture‖")
+        ax.set_ylabel("distance to the posture [deg]")
+    if chosen is not None:
+        ax.axvline(
+            np.degrees(chosen[0]),
+            color="k",
+            ls="--",
+            lw=1.3,
+            label=f"chosen θ1 = {np.degrees(chosen[0]):.1f}°",
+        )
+    if posture is not None:
+        ax.axvline(
+            np.degrees(posture[0]),
+            color="tab:purple",
+            ls=":",
+            lw=1.3,
+            label=f"posture θ1 = {np.degrees(posture[0]):.1f}°",
+        )
+    ax.set_xlim(np.degrees(lo), np.degrees(hi))
+    ax.set_xlabel("θ1 [deg]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(title or "feasible redundancy intervals and the human-like choice")
+    fig.tight_layout()
+    return fig
+
+
+def follow(desired: np.ndarray, trajs: dict, t: np.ndarray, *, title: str = ""):
+    """Hand x, y, z [cm] over time: ``desired`` (N, 3) [m] dashed, each of ``trajs``
+    {name: (N, 3) positions or Trajectory} solid (Asfour & Dillmann Fig. 8)."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    colors = _colors(trajs)
+    for i, (ax, c) in enumerate(zip(axes, "xyz", strict=True)):
+        ax.plot(t, desired[:, i] * _CM, "k--", lw=1.6, label="desired")
+        for name, x in trajs.items():
+            x = x.x if hasattr(x, "x") else np.asarray(x)
+            ax.plot(t[: len(x)], x[:, i] * _CM, color=colors[name], lw=1.2, label=name)
+        ax.set_ylabel(f"{c} [cm]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8, loc="best")
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(title or "hand position: desired (dashed) and generated")
+    fig.tight_layout()
+    return fig
+
+
+def problem_figures(result, folder) -> list[str]:
+    """The standard figures of one :class:`~planner.problems.ProblemResult`, written to
+    ``folder`` as ``<problem>_<figure>.png``; returns the paths."""
+    import os
+
+    from planner.report import records
+
+    p = result.problem
+    trajs = {name: row.traj for name, row in result.rows.items()}
+    out = []
+
+    def put(fig, what):
+        out.append(save(fig, os.path.join(folder, f"{p.name}_{what}.png")))
+
+    if p.follow_poses is not None:
+        desired = p.follow_poses[:, :3, 3]
+        t = np.arange(len(desired)) * p.follow_dt
+        put(
+            follow(desired, {n: r for n, r in trajs.items() if r.x.shape == desired.shape}, t, title=p.name),
+            "follow",
+        )
+    else:
+        targets = [p.target[:3, 3] if p.target.shape == (4, 4) else p.target]
+        targets += [tg[:3, 3] if tg.shape == (4, 4) else tg for _, tg in p.switches]
+        put(hand_paths(trajs, targets=targets, start=p.arm.position(p.q0), title=p.name), "hand_paths")
+        put(speed_profiles(trajs, title=p.name), "speed")
+        put(bars(records([result]), title=p.name), "bars")
+    put(
+        joints(
+            trajs,
+            p.arm,
+            title=f"{p.name}: joint angles (shaded: beyond the limits)",
+            switch_times=[s * p.dt for s, _ in p.switches],
+        ),
+        "joints",
+    )
+    jla = [r for r in result.rows.values() if r.kind == "vite" and r.traj.info.get("mode") == "hybrid-jla"]
+    jla = jla or [r for n, r in result.rows.items() if n == "hybrid-jla"]
+    if jla:
+        put(weight_ratio(jla[0].traj, p.arm, title=f"{p.name}: {jla[0].name}"), "weight_ratio")
+    if p.switches:
+        vite = next((r for r in result.rows.values() if r.kind == "vite"), None)
+        if vite is not None:
+            times = [s * p.dt for s, _ in p.switches]
+            title = f"{p.name}: {vite.name} joint velocities"
+            put(joint_velocities(vite.traj, p.arm, switch_times=times, title=title), "joint_velocities")
+    return out

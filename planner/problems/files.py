@@ -1,0 +1,654 @@
+"""Problem files: the TOML schema, its validation, and :class:`Problem`.
+
+The schema is documented for users in ``problems/README.md``; this module is its single
+implementation. Every check raises :class:`~planner.errors.ProblemFileError` (an
+:class:`~planner.errors.InvalidInput`) whose message starts with the file and names the
+dotted key and what was expected, or :class:`~planner.errors.Unreachable` when a target
+is out of the arm's reach. Units: metres, radians (keys ending in ``_deg`` are degrees),
+seconds.
+"""
+
+from __future__ import annotations
+
+import inspect
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner.errors import InvalidInput, ProblemFileError, Unreachable
+
+try:  # Python ≥ 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+__all__ = ["Problem", "Controller", "load", "MODES", "EXPECT_KEYS"]
+
+MODES = ("cartesian", "joint", "hybrid", "hybrid-jla")
+KINDS = ("vite", "humanlike", "follow")
+EXPECT_KEYS = {
+    "converged": bool,
+    "limit_violation": bool,
+    "gap": float,
+    "gap_tol": float,
+    "straightness_max": float,
+    "time_max": float,
+    "tracking_error_max": float,
+}
+BASELINES = ("optimal", "optimal-retimed", "retimed")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """One row of a comparison: a VITE controller (``kind="vite"``), the human-like
+    IK posture reached by a joint minimum-jerk motion (``"humanlike"``, ARMAR), or the IK
+    following a hand trajectory (``"follow"``, ARMAR). ``options`` are the keyword
+    arguments given to :class:`planner.control.MultiReferential` (or ``humanlike`` for
+    ``follow``)."""
+
+    name: str
+    kind: str
+    mode: str | None = None
+    options: dict = field(default_factory=dict)
+
+
+@dataclass
+class Problem:
+    """A validated reaching problem.
+
+    Attributes: ``name``, ``path`` (the file), ``description``, ``arm`` (an
+    :class:`~planner.robots.Arm`), ``robot`` (kind and parameters as written), ``q0`` (n,)
+    [rad], ``target`` (3,) [m] or (4, 4) pose or ``None`` for a follow problem,
+    ``switches`` [(step, target)], ``perturbations`` [(step, Δq (n,))], ``follow_poses``
+    (N, 4, 4) and ``follow_dt`` [s] for a follow problem, ``steps`` (VITE horizon), ``dt``
+    [s per step], ``controllers`` [:class:`Controller`], ``v_max``, ``a_max`` (n,) or
+    ``None``, ``optimizer`` (knots, cost, duration or None, reference), and
+    ``expect`` {row name: {key: value}}.
+    """
+
+    name: str
+    path: str
+    description: str
+    arm: object
+    robot: dict
+    q0: np.ndarray
+    target: np.ndarray | None
+    switches: list
+    perturbations: list
+    follow_poses: np.ndarray | None
+    follow_dt: float | None
+    steps: int
+    dt: float
+    controllers: list
+    v_max: np.ndarray | None
+    a_max: np.ndarray | None
+    optimizer: dict
+    expect: dict
+
+    @property
+    def final_target(self) -> np.ndarray:
+        """The last target the hand must reach: the last switch's, else ``target`` (or the
+        last pose of a follow problem)."""
+        if self.follow_poses is not None:
+            return self.follow_poses[-1]
+        return self.switches[-1][1] if self.switches else self.target
+
+    @property
+    def final_position(self) -> np.ndarray:
+        """(3,) hand position of :attr:`final_target` [m]."""
+        t = self.final_target
+        return t[:3, 3] if t.shape == (4, 4) else t
+
+
+class _Table:
+    """One TOML table being read: typed getters that remember which keys were used."""
+
+    def __init__(self, data, path: str, key: str):
+        self.path, self.key = path, key
+        if not isinstance(data, dict):
+            self.fail(key, "a table", data)
+        self.data = data
+        self.used: set[str] = set()
+
+    def dotted(self, key: str) -> str:
+        return f"{self.key}.{key}" if self.key else key
+
+    def fail(self, key: str, expected: str, got=None, *, reason: str | None = None):
+        what = reason or f"expected {expected}, got {_show(got)}"
+        raise ProblemFileError(f"{self.path}: key '{key}': {what}", path=self.path, key=key)
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default=None, *, required: bool = False):
+        self.used.add(key)
+        if key not in self.data:
+            if required:
+                self.fail(self.dotted(key), "", reason="missing (required)")
+            return default
+        return self.data[key]
+
+    def number(self, key, default=None, *, required=False, positive=False, minimum=None):
+        value = self.raw(key, default, required=required)
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            self.fail(self.dotted(key), "a finite number", value)
+        if positive and value <= 0:
+            self.fail(self.dotted(key), "a number > 0", value)
+        if minimum is not None and value < minimum:
+            self.fail(self.dotted(key), f"a number ≥ {minimum}", value)
+        return float(value)
+
+    def integer(self, key, default=None, *, required=False, minimum=None):
+        value = self.raw(key, default, required=required)
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.fail(self.dotted(key), "an integer", value)
+        if minimum is not None and value < minimum:
+            self.fail(self.dotted(key), f"an integer ≥ {minimum}", value)
+        return int(value)
+
+    def boolean(self, key, default=None, *, required=False):
+        value = self.raw(key, default, required=required)
+        if value is not None and not isinstance(value, bool):
+            self.fail(self.dotted(key), "true or false", value)
+        return value
+
+    def string(self, key, default=None, *, required=False, choices=None):
+        value = self.raw(key, default, required=required)
+        if value is None:
+            return None
+        if not isinstance(value, str):
+            self.fail(self.dotted(key), "a string", value)
+        if choices is not None and value not in choices:
+            self.fail(self.dotted(key), "one of " + ", ".join(repr(c) for c in choices), value)
+        return value
+
+    def vector(self, key, n=None, *, required=False, scale=1.0, positive=False):
+        value = self.raw(key, None, required=required)
+        if value is None:
+            return None
+        return _vector(self, self.dotted(key), value, n, scale=scale, positive=positive)
+
+    def table(self, key, *, required=False) -> _Table | None:
+        value = self.raw(key, None, required=required)
+        return None if value is None else _Table(value, self.path, self.dotted(key))
+
+    def tables(self, key) -> list[_Table]:
+        value = self.raw(key, [])
+        if not isinstance(value, list):
+            self.fail(self.dotted(key), "an array of tables ([[...]])", value)
+        return [_Table(v, self.path, f"{self.dotted(key)}[{i}]") for i, v in enumerate(value)]
+
+    def done(self, allowed=None):
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            keys = sorted(allowed if allowed is not None else self.used)
+            self.fail(
+                self.dotted(unknown[0]),
+                "",
+                reason=f"unknown key; allowed here: {', '.join(keys)}",
+            )
+
+
+def _show(value) -> str:
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a table"
+    return f"{type(value).__name__} {value!r}"
+
+
+def _vector(table: _Table, key: str, value, n, *, scale=1.0, positive=False) -> np.ndarray:
+    want = f"a list of {n} numbers" if n else "a list of numbers"
+    if not isinstance(value, list) or not all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+    ):
+        table.fail(key, want, value)
+    if n is not None and len(value) != n:
+        table.fail(key, want, value)
+    arr = np.asarray(value, dtype=float) * scale
+    if not np.all(np.isfinite(arr)):
+        table.fail(key, "finite numbers", value)
+    if positive and not np.all(arr > 0):
+        table.fail(key, "numbers > 0", value)
+    return arr
+
+
+def _angles(table: _Table, base: str, n: int, *, required: bool) -> np.ndarray | None:
+    """``base`` [rad] or ``base_deg`` [deg], exactly one of them."""
+    both = table.has(base) and table.has(base + "_deg")
+    if both:
+        table.fail(table.dotted(base), "", reason=f"give '{base}' [rad] or '{base}_deg' [deg], not both")
+    if table.has(base + "_deg"):
+        return table.vector(base + "_deg", n, scale=np.pi / 180.0)
+    if required and not table.has(base):
+        table.fail(table.dotted(base), "", reason=f"missing: give '{base}' [rad] or '{base}_deg' [deg]")
+    return table.vector(base, n)
+
+
+def _limit(table: _Table, key: str, n: int) -> np.ndarray | None:
+    value = table.raw(key)
+    if value is None:
+        return None
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [value] * n
+    return _vector(table, table.dotted(key), value, n, positive=True)
+
+
+def _rpy(rpy_deg: np.ndarray) -> np.ndarray:
+    """R = Rz(yaw) · Ry(pitch) · Rx(roll) from [roll, pitch, yaw] in degrees."""
+    r, p, y = np.radians(rpy_deg)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def _target(table: _Table, extra=()) -> np.ndarray:
+    """A hand target: ``position`` [m] (3,), optionally with ``rpy_deg`` (a pose), or a
+    ``pose`` (4 × 4, rows)."""
+    if table.has("pose"):
+        if table.has("position") or table.has("rpy_deg"):
+            table.fail(table.dotted("pose"), "", reason="give 'pose', or 'position' (+ 'rpy_deg'), not both")
+        rows = table.raw("pose")
+        if not isinstance(rows, list) or len(rows) != 4:
+            table.fail(table.dotted("pose"), "4 rows of 4 numbers", rows)
+        T = np.array([_vector(table, table.dotted("pose"), r, 4) for r in rows])
+        from planner._checks import as_pose
+
+        try:
+            T = as_pose(T, "pose")
+        except InvalidInput as exc:
+            table.fail(table.dotted("pose"), "", reason=str(exc))
+        table.done({"pose", *extra})
+        return T
+    p = table.vector("position", 3, required=True)
+    rpy = table.vector("rpy_deg", 3)
+    table.done({"position", "rpy_deg", *extra})
+    if rpy is None:
+        return p
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = _rpy(rpy), p
+    return T
+
+
+_FACTORIES = ("armar7", "hoap2", "urdf")
+
+
+def _robot(table: _Table):
+    from planner import robots
+
+    kind = table.string("kind", required=True, choices=_FACTORIES)
+    params = table.table("params")
+    kwargs = {}
+    if kind == "urdf":
+        file = table.string("file", required=True)
+        tip = table.string("tip", required=True)
+        urdf = file if os.path.isabs(file) else os.path.join(os.path.dirname(table.path), file)
+        if not os.path.isfile(urdf):
+            table.fail(
+                table.dotted("file"),
+                "",
+                reason=f"URDF not found: {urdf} (paths are relative to the problem file)",
+            )
+        if params is not None:
+            table.fail(params.key, "", reason="a URDF arm takes no params (edit the URDF)")
+        table.done({"kind", "file", "tip"})
+        try:
+            arm = robots.from_urdf(urdf, tip=tip)
+        except InvalidInput as exc:
+            table.fail(table.dotted("file"), "", reason=str(exc))
+        return arm, {"kind": kind, "file": file, "tip": tip}
+    table.done({"kind", "params"})
+    factory = getattr(robots, kind)
+    if params is not None:
+        names = [p for p in inspect.signature(factory).parameters]
+        for key, value in params.data.items():
+            if key not in names:
+                params.fail(
+                    params.dotted(key), "", reason=f"unknown parameter of {kind}; allowed: {', '.join(names)}"
+                )
+            kwargs[key] = params.raw(key) if isinstance(value, list) else params.number(key)
+    try:
+        arm = factory(**kwargs)
+    except InvalidInput as exc:
+        table.fail(table.dotted("params"), "", reason=str(exc))
+    return arm, {"kind": kind, **kwargs}
+
+
+def _reach_radius(arm) -> float:
+    """An upper bound on ‖x − o₁‖ over all q [m], o₁ the first joint's origin: the sum of
+    the distances between successive joint origins and to the tip (rigid links), plus the
+    largest stroke of each prismatic joint."""
+    links = [j.placement[:3, 3] for j in arm.joints[1:]] + [arm.tip_placement[:3, 3]]
+    total = sum(float(np.linalg.norm(v)) for v in links)
+    for j, lo, hi in zip(arm.joints, arm.lower, arm.upper, strict=True):
+        if not j.revolute:
+            total += max(abs(lo), abs(hi))
+    return total
+
+
+def _first_joint_origin(arm) -> np.ndarray:
+    return np.asarray(arm.joints[0].placement[:3, 3], dtype=float)
+
+
+def _check_reach(problem_path: str, key: str, arm, target: np.ndarray, q0: np.ndarray) -> None:
+    """Raise :class:`Unreachable` when ``target`` is out of reach: beyond the chain's
+    length, or (ARMAR) with no feasible closed-form IK under the joint limits, or (other
+    arms) not reached by the numeric IK within the limits."""
+    p = target[:3, 3] if target.shape == (4, 4) else target
+    radius = _reach_radius(arm)
+    dist = float(np.linalg.norm(p - _first_joint_origin(arm)))
+    where = f"{problem_path}: key '{key}'"
+    if dist > radius:
+        raise Unreachable(
+            f"{where}: target {np.round(p, 4).tolist()} m is out of reach of {arm.name} "
+            f"(distance {dist:.3f} m from the shoulder > arm length {radius:.3f} m)"
+        )
+    try:
+        from planner import ik
+    except ImportError:  # the IK module is not installed: the length bound is all we can check
+        return
+    try:
+        if getattr(arm, "dh", None) is not None and target.shape == (4, 4):
+            ik.ArmarIK(arm).nearest(target, q0)
+        else:
+            ik.solve_numeric(arm, target, q0)
+    except Unreachable as exc:
+        raise Unreachable(f"{where}: {exc}") from None
+    except InvalidInput as exc:
+        raise ProblemFileError(f"{where}: {exc}", path=problem_path, key=key) from None
+
+
+def _check_path(problem_path: str, arm, poses: np.ndarray) -> None:
+    """Raise :class:`Unreachable` naming the first pose of a follow path that has no
+    feasible closed-form IK solution (empty θ1 intervals, :meth:`ArmarIK.intervals`)."""
+    from planner.ik import ArmarIK
+
+    ik = ArmarIK(arm)
+    for k, T in enumerate(poses):
+        try:
+            feasible = bool(ik.intervals(T))
+            why = "no IK solution within the joint limits"
+        except Unreachable as exc:
+            feasible, why = False, str(exc)
+        if not feasible:
+            raise Unreachable(
+                f"{problem_path}: key 'follow.waypoints': hand pose {k} of the path, at "
+                f"{np.round(T[:3, 3], 4).tolist()} m: {why} ({arm.name})",
+                index=k,
+            )
+
+
+def _controllers(root: _Table, arm) -> list[Controller]:
+    tables = root.tables("controller")
+    if not tables:
+        return [Controller(name=m, kind="vite", mode=m) for m in MODES]
+    out, names = [], set()
+    allowed_vite = {
+        "name",
+        "kind",
+        "mode",
+        "projection",
+        "solver",
+        "alpha",
+        "beta",
+        "gamma",
+        "w_x",
+        "w_theta",
+    }
+    for t in tables:
+        name = t.string("name", required=True)
+        if name in names or name in BASELINES:
+            t.fail(t.dotted("name"), "", reason=f"duplicate or reserved controller name {name!r}")
+        names.add(name)
+        kind = t.string("kind", "vite", choices=KINDS)
+        if kind in ("humanlike", "follow") and getattr(arm, "dh", None) is None:
+            t.fail(
+                t.dotted("kind"), "", reason=f"kind {kind!r} needs the closed-form IK: robot.kind = 'armar7'"
+            )
+        if kind == "vite":
+            mode = t.string(
+                "mode", name if name in MODES else None, required=name not in MODES, choices=MODES
+            )
+            opts = {}
+            proj = t.string("projection", None, choices=("closed-form", "qp"))
+            if proj is not None:
+                opts["projection"] = proj
+            solver = t.string("solver")
+            if solver is not None:
+                opts["solver"] = solver
+            for key in ("alpha", "beta", "gamma"):
+                v = t.number(key, positive=True)
+                if v is not None:
+                    opts[key] = v
+            for key in ("w_x", "w_theta"):
+                v = t.number(key, minimum=0.0)
+                if v is not None:
+                    opts[key] = v
+            t.done(allowed_vite)
+            out.append(Controller(name=name, kind=kind, mode=mode, options=opts))
+        elif kind == "follow":
+            humanlike = t.boolean("humanlike", True)
+            t.done({"name", "kind", "humanlike"})
+            out.append(Controller(name=name, kind=kind, options={"humanlike": humanlike}))
+        else:
+            t.done({"name", "kind"})
+            out.append(Controller(name=name, kind=kind))
+    return out
+
+
+def _follow(table: _Table) -> tuple[np.ndarray, float]:
+    """Hand poses along ``waypoints`` [m] at constant orientation ``rpy_deg``, each segment
+    a Flash–Hogan minimum-jerk profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ lasting ``segment_time``
+    [s], sampled every ``dt`` [s]."""
+    rows = table.raw("waypoints", required=True)
+    if not isinstance(rows, list) or len(rows) < 2:
+        table.fail(table.dotted("waypoints"), "a list of ≥ 2 positions [x, y, z]", rows)
+    W = np.array([_vector(table, f"{table.dotted('waypoints')}[{i}]", r, 3) for i, r in enumerate(rows)])
+    rpy = table.vector("rpy_deg", 3, required=True)
+    seg = table.number("segment_time", required=True, positive=True)
+    dt = table.number("dt", required=True, positive=True)
+    table.done({"waypoints", "rpy_deg", "segment_time", "dt"})
+    m = max(int(round(seg / dt)), 2)
+    tau = np.arange(m) / m
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    P = [W[i] + s[:, None] * (W[i + 1] - W[i]) for i in range(len(W) - 1)]
+    P = np.vstack([*P, W[-1:]])
+    Ts = np.repeat(np.eye(4)[None], len(P), axis=0)
+    Ts[:, :3, :3] = _rpy(rpy)
+    Ts[:, :3, 3] = P
+    return Ts, seg / m
+
+
+def _expect(root: _Table, rows: set[str]) -> dict:
+    table = root.table("expect")
+    if table is None:
+        return {}
+    out = {}
+    for name in table.data:
+        if name not in rows:
+            table.fail(table.dotted(name), "", reason=f"no such row; rows are: {', '.join(sorted(rows))}")
+        sub = table.table(name)
+        exp = {}
+        for key, kind in EXPECT_KEYS.items():
+            if kind is bool:
+                v = sub.boolean(key)
+            else:
+                v = sub.number(key, minimum=0.0 if key != "gap" else None)
+            if v is not None:
+                exp[key] = v
+        if ("gap" in exp) != ("gap_tol" in exp):
+            sub.fail(sub.dotted("gap_tol"), "", reason="'gap' and 'gap_tol' go together")
+        sub.done(set(EXPECT_KEYS))
+        out[name] = exp
+    table.done()
+    return out
+
+
+def load(path) -> Problem:
+    """Read and validate the problem file ``path`` (a ``.toml`` path, or the name of a
+    shipped problem, see :func:`planner.problems.shipped`).
+
+    Raises :class:`~planner.errors.ProblemFileError` for a missing file, bad TOML, an
+    unknown key, a wrong type, length or value; :class:`~planner.errors.Unreachable` for
+    a target the arm cannot reach.
+    """
+    from planner.problems.suite import resolve
+
+    path = resolve(path)
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except OSError as exc:
+        raise ProblemFileError(f"{path}: cannot read problem file: {exc.strerror}", path=path) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemFileError(f"{path}: not valid TOML: {exc}", path=path) from None
+    root = _Table(data, path, "")
+    name = root.string("name", os.path.splitext(os.path.basename(path))[0])
+    description = root.string("description", "")
+    arm, robot = _robot(root.table("robot", required=True))
+    n = arm.n
+
+    start = root.table("start", required=True)
+    q0 = _angles(start, "q", n, required=True)
+    start.done({"q", "q_deg"})
+    if not arm.within_limits(q0):
+        start.fail(
+            start.dotted("q"), "", reason=f"start configuration is outside the joint limits of {arm.name}"
+        )
+
+    target, follow_poses, follow_dt = None, None, None
+    if root.has("follow"):
+        if root.has("target"):
+            root.fail(
+                "target", "", reason="give [target] (a reach) or [follow] (a hand trajectory), not both"
+            )
+        if getattr(arm, "dh", None) is None:
+            root.fail("follow", "", reason="following a hand trajectory needs robot.kind = 'armar7'")
+        follow_poses, follow_dt = _follow(root.table("follow"))
+        _check_path(path, arm, follow_poses)
+    else:
+        target = _target(root.table("target", required=True))
+        _check_reach(path, "target", arm, target, q0)
+
+    switches = []
+    for t in root.tables("switch"):
+        step = t.integer("step", required=True, minimum=1)
+        tgt = _target(t, extra=("step",))
+        if tgt.shape != target.shape:
+            t.fail(t.dotted("position"), "", reason="a switch target must be of the same kind as [target]")
+        if switches and step <= switches[-1][0]:
+            t.fail(t.dotted("step"), "", reason="switch steps must increase")
+        _check_reach(path, t.key, arm, tgt, q0)
+        switches.append((step, tgt))
+    perturbations = []
+    for t in root.tables("perturbation"):
+        step = t.integer("step", required=True, minimum=1)
+        dq = _angles(t, "dq", n, required=True)
+        t.done({"step", "dq", "dq_deg"})
+        perturbations.append((step, dq))
+    if follow_poses is not None and (switches or perturbations):
+        root.fail("switch", "", reason="switches and perturbations apply to a reach, not to [follow]")
+
+    vite = root.table("vite") or _Table({}, path, "vite")
+    steps = vite.integer("steps", 600, minimum=2)
+    dt = vite.number("dt", 0.01, positive=True)
+    shared = {}
+    for key in ("alpha", "beta", "gamma"):
+        v = vite.number(key, positive=True)
+        if v is not None:
+            shared[key] = v
+    for key in ("w_x", "w_theta"):
+        v = vite.number(key, minimum=0.0)
+        if v is not None:
+            shared[key] = v
+    proj = vite.string("projection", None, choices=("closed-form", "qp"))
+    if proj is not None:
+        shared["projection"] = proj
+    vite.done({"steps", "dt", "alpha", "beta", "gamma", "w_x", "w_theta", "projection"})
+    for s, _ in switches + perturbations:
+        if s >= steps:
+            root.fail("switch", "", reason=f"step {s} is beyond the horizon vite.steps = {steps}")
+
+    controllers = _controllers(root, arm)
+    controllers = [
+        Controller(c.name, c.kind, c.mode, {**shared, **c.options}) if c.kind == "vite" else c
+        for c in controllers
+    ]
+    if follow_poses is not None and any(c.kind != "follow" for c in controllers):
+        root.fail("controller", "", reason="a [follow] problem takes controllers of kind 'follow' only")
+    if follow_poses is None and any(c.kind == "follow" for c in controllers):
+        root.fail("controller", "", reason="kind 'follow' needs a [follow] section")
+
+    limits = root.table("limits") or _Table({}, path, "limits")
+    v_max, a_max = _limit(limits, "v_max", n), _limit(limits, "a_max", n)
+    limits.done({"v_max", "a_max"})
+    if (v_max is None) != (a_max is None):
+        limits.fail("limits.a_max", "", reason="retiming needs both v_max [rad/s] and a_max [rad/s²]")
+
+    opt = root.table("optimizer") or _Table({}, path, "optimizer")
+    optimizer = {
+        "knots": opt.integer("knots", 30, minimum=4),
+        "cost": opt.string("cost", "hand", choices=("hand", "joint")),
+        "duration": opt.number("duration", positive=True),
+        "reference": opt.string("reference", None),
+    }
+    names = [c.name for c in controllers]
+    if optimizer["reference"] is not None and optimizer["reference"] not in names:
+        opt.fail("optimizer.reference", "one of " + ", ".join(names), optimizer["reference"])
+    opt.done({"knots", "cost", "duration", "reference"})
+
+    rows = set(names)
+    if follow_poses is None:
+        rows |= {"optimal"} | ({"optimal-retimed"} if v_max is not None else set())
+    elif v_max is not None:
+        rows |= {"retimed"}
+    expect = _expect(root, rows)
+    root.done(
+        {
+            "name",
+            "description",
+            "robot",
+            "start",
+            "target",
+            "follow",
+            "switch",
+            "perturbation",
+            "vite",
+            "controller",
+            "limits",
+            "optimizer",
+            "expect",
+        }
+    )
+    return Problem(
+        name=name,
+        path=path,
+        description=description,
+        arm=arm,
+        robot=robot,
+        q0=q0,
+        target=target,
+        switches=switches,
+        perturbations=perturbations,
+        follow_poses=follow_poses,
+        follow_dt=follow_dt,
+        steps=steps,
+        dt=dt,
+        controllers=controllers,
+        v_max=v_max,
+        a_max=a_max,
+        optimizer=optimizer,
+        expect=expect,
+    )

@@ -1,0 +1,277 @@
+"""Running a problem: every controller, the optimal baseline, its retimed version, the
+metrics of each, and the check against the file's expectations.
+
+Rows of a reach problem:
+
+* one per ``[[controller]]``: a VITE rollout (Hersch & Billard eqs 6–12,
+  :class:`planner.control.MultiReferential`), or ``kind="humanlike"``: the joint-space
+  minimum-jerk motion to the human-like IK posture (Asfour & Dillmann Sec. IV) of the
+  final target;
+* ``optimal``: :func:`planner.trajopt.min_jerk` with the same start, final target and
+  joint limits, lasting ``optimizer.duration`` (default: the duration of the reference
+  controller's rollout), seeded with that rollout;
+* ``optimal-retimed``: that path retimed time-optimally under ``limits.v_max`` and
+  ``limits.a_max`` (:func:`planner.timing.retime`), when the limits are given.
+
+Rows of a follow problem: one per ``kind="follow"`` controller
+(:meth:`planner.ik.ArmarIK.follow`), and ``retimed``: the first follower's path retimed.
+
+Metrics of every row (:mod:`planner.metrics`):
+
+* ``converged``: the hand ends within 1 mm of the final target;
+* ``time`` to converge [s] (the hand stays within 1 mm afterwards), ``duration`` [s];
+* ``straightness``; hand squared jerk ``jerk`` = ∫‖x⃛‖² dt [m²/s⁵]; ``normalized_jerk``;
+* ``limit_margin`` [rad] (< 0: a limit is exceeded); ``limit_hits``: steps at which the
+  closed-form projection saturated a joint at its limit (the velocity discontinuity of
+  Hersch & Billard Fig. 7); ``limit_violation``: a hit, or a margin below −1e-9 rad;
+* ``gap`` = J / J* − 1 (:func:`planner.metrics.optimality_gap`; ``None`` for a follow
+  problem, whose optimum is not a reach); ``final_error`` [m];
+* follow rows: ``tracking_error`` = max_k ‖x_k − p_k‖ [m] against the object trajectory.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner import metrics
+from planner.errors import InvalidInput
+from planner.problems.files import Problem
+from planner.trajectory import Trajectory
+
+__all__ = ["Row", "ProblemResult", "run", "work_units", "check", "CONVERGE_TOL", "VIOLATION_TOL"]
+
+CONVERGE_TOL = 1e-3  # m: the VITE stop rule's 1 mm (issue 4)
+VIOLATION_TOL = 1e-9  # rad: a limit margin below −VIOLATION_TOL is a violation
+
+
+@dataclass
+class Row:
+    """One row of a comparison: its trajectory and its metrics."""
+
+    name: str
+    kind: str
+    traj: Trajectory
+    metrics: dict = field(default_factory=dict)
+
+
+@dataclass
+class ProblemResult:
+    """Every row of one problem, in order, and the expectation failures (empty: pass)."""
+
+    problem: Problem
+    rows: dict
+    failures: list = field(default_factory=list)
+
+
+def work_units(problem: Problem, controllers=None) -> int:
+    """How many solver runs :func:`run` makes (for a progress bar)."""
+    n = len(_selected(problem, controllers))
+    if problem.follow_poses is not None:
+        return n + (problem.v_max is not None)
+    retimed = problem.v_max is not None
+    return 2 * n + 2 + 2 * retimed  # rollouts, gaps, optimal (+ its gap), retimed (+ its gap)
+
+
+def _selected(problem: Problem, names):
+    if not names:
+        return list(problem.controllers)
+    known = {c.name: c for c in problem.controllers}
+    for name in names:
+        if name not in known:
+            raise InvalidInput(f"{problem.path}: no controller {name!r}; controllers: {', '.join(known)}")
+    return [known[n] for n in names]
+
+
+def _as_traj(result, problem: Problem, dt: float) -> Trajectory:
+    if isinstance(result, Trajectory):
+        return result
+    q = np.asarray(result, dtype=float)
+    return Trajectory(np.arange(len(q)) * dt, q, arm=problem.arm)
+
+
+def _rollout(problem: Problem, ctrl) -> Trajectory:
+    from planner.control import MultiReferential
+
+    controller = MultiReferential(problem.arm, ctrl.mode, dt=problem.dt, **ctrl.options)
+    return controller.reach(
+        problem.q0,
+        problem.target,
+        steps=problem.steps,
+        switches=problem.switches or None,
+        perturbations=problem.perturbations or None,
+    )
+
+
+def _humanlike(problem: Problem, duration: float) -> Trajectory:
+    from planner.ik import ArmarIK
+    from planner.trajopt import min_jerk
+
+    T = problem.final_target
+    if T.shape != (4, 4):
+        raise InvalidInput(f"{problem.path}: a 'humanlike' controller needs a pose target (target.rpy_deg)")
+    q_goal = ArmarIK(problem.arm).humanlike(T)
+    return min_jerk(
+        problem.arm,
+        problem.q0,
+        q_goal=q_goal,
+        duration=duration,
+        knots=problem.optimizer["knots"],
+        cost="joint",
+    )
+
+
+def _follow(problem: Problem, ctrl) -> Trajectory:
+    from planner.ik import ArmarIK
+
+    q = ArmarIK(problem.arm).follow(problem.follow_poses, q0=problem.q0, **ctrl.options)
+    return _as_traj(q, problem, problem.follow_dt)
+
+
+def _optimal(problem: Problem, duration: float, seed: Trajectory | None) -> Trajectory:
+    from planner.trajopt import min_jerk
+
+    return min_jerk(
+        problem.arm,
+        problem.q0,
+        target=problem.final_target,
+        duration=duration,
+        knots=problem.optimizer["knots"],
+        cost=problem.optimizer["cost"],
+        seed=seed,
+    )
+
+
+def _retimed(problem: Problem, path: Trajectory) -> Trajectory:
+    from planner.timing import retime
+
+    return retime(path, v_max=problem.v_max, a_max=problem.a_max)
+
+
+def _converged(traj: Trajectory, problem: Problem) -> bool:
+    err = float(np.linalg.norm(traj.x[-1] - problem.final_position))
+    return bool(err <= CONVERGE_TOL and traj.info.get("converged", True) is not False)
+
+
+def _metrics(traj: Trajectory, problem: Problem, *, gap: bool, progress) -> dict:
+    goal = problem.final_position
+    m = {
+        "converged": _converged(traj, problem),
+        "time": metrics.time_to_converge(traj, goal, tol=CONVERGE_TOL),
+        "duration": traj.duration,
+        "straightness": metrics.straightness(traj),
+        "jerk": metrics.squared_jerk(traj, space="hand"),
+        "normalized_jerk": metrics.normalized_jerk(traj),
+        "limit_margin": metrics.limit_margin(traj, problem.arm),
+        "final_error": float(np.linalg.norm(traj.x[-1] - goal)),
+        "gap": None,
+    }
+    m["limit_hits"] = int(traj.info.get("limit_hits", 0))
+    m["limit_violation"] = bool(m["limit_margin"] < -VIOLATION_TOL or m["limit_hits"] > 0)
+    if problem.follow_poses is not None:
+        P = problem.follow_poses[:, :3, 3]
+        if len(P) == len(traj.x):
+            m["tracking_error"] = float(np.max(np.linalg.norm(traj.x - P, axis=1)))
+        m["converged"] = bool(m["final_error"] <= CONVERGE_TOL)
+    elif gap:
+        progress("gap")
+        m["gap"] = metrics.optimality_gap(traj, problem.arm, knots=problem.optimizer["knots"])
+    return m
+
+
+def _reference(problem: Problem, rows: dict) -> Row:
+    ref = problem.optimizer["reference"]
+    if ref is not None and ref in rows:
+        return rows[ref]
+    for c in ("hybrid-jla", *rows):
+        if c in rows and rows[c].kind == "vite":
+            return rows[c]
+    return next(iter(rows.values()))
+
+
+def run(problem: Problem, *, controllers=None, baseline: bool = True, progress=None) -> ProblemResult:
+    """Run the selected controllers (names; default all) of ``problem`` and, with
+    ``baseline``, the optimal baseline and its retimed version; compute every row's
+    metrics and check the file's expectations (:func:`check`).
+
+    ``progress(label)`` is called before each solver run (see :func:`work_units`).
+    Solver failures propagate (:class:`~planner.errors.SolverError`).
+    """
+    step = progress or (lambda label: None)
+    selected = _selected(problem, controllers)
+    rows: dict[str, Row] = {}
+    follow = problem.follow_poses is not None
+    for ctrl in sorted(selected, key=lambda c: c.kind == "humanlike"):
+        step(ctrl.name)
+        if ctrl.kind == "vite":
+            traj = _rollout(problem, ctrl)
+        elif ctrl.kind == "follow":
+            traj = _follow(problem, ctrl)
+        else:
+            vite_rows = [r for r in rows.values() if r.kind == "vite"]
+            duration = problem.optimizer["duration"] or (
+                _reference(problem, rows).traj.duration if vite_rows else None
+            )
+            if duration is None:
+                raise InvalidInput(
+                    f"{problem.path}: a 'humanlike' row needs optimizer.duration or a VITE row"
+                )
+            traj = _humanlike(problem, duration)
+        traj.info.setdefault("controller", ctrl.name)
+        rows[ctrl.name] = Row(ctrl.name, ctrl.kind, traj)
+    rows = {c.name: rows[c.name] for c in selected}
+    if baseline and not follow:
+        ref = _reference(problem, rows) if rows else None
+        duration = problem.optimizer["duration"] or (ref.traj.duration if ref is not None else None)
+        if duration is None:
+            raise InvalidInput(
+                f"{problem.path}: the optimal baseline needs optimizer.duration or a controller row"
+            )
+        step("optimal")
+        seed = ref.traj if ref is not None and abs(ref.traj.duration - duration) < 1e-9 else None
+        opt = _optimal(problem, duration, seed)
+        rows["optimal"] = Row("optimal", "optimal", opt)
+        if problem.v_max is not None:
+            step("optimal-retimed")
+            rows["optimal-retimed"] = Row("optimal-retimed", "retimed", _retimed(problem, opt))
+    elif baseline and problem.v_max is not None and rows:
+        step("retimed")
+        first = next(iter(rows.values()))
+        rows["retimed"] = Row("retimed", "retimed", _retimed(problem, first.traj))
+    for row in rows.values():
+        row.metrics = _metrics(row.traj, problem, gap=not follow, progress=step)
+    result = ProblemResult(problem, rows)
+    result.failures = check(result)
+    return result
+
+
+def check(result: ProblemResult) -> list[str]:
+    """The expectations of the problem file that ``result`` does not meet, as messages
+    ``"<problem>/<row>: <what> (expected …, got …)"``; rows that were not run are skipped.
+
+    Expectation keys (``[expect.<row>]``): ``converged``, ``limit_violation`` (booleans),
+    ``gap`` ± ``gap_tol`` (|gap − expected| ≤ tol), ``straightness_max``, ``time_max``
+    [s], ``tracking_error_max`` [m].
+    """
+    out = []
+    name = result.problem.name
+    for row_name, exp in result.problem.expect.items():
+        row = result.rows.get(row_name)
+        if row is None:
+            continue
+        m = row.metrics
+        where = f"{name}/{row_name}"
+        for key in ("converged", "limit_violation"):
+            if key in exp and m[key] != exp[key]:
+                out.append(f"{where}: {key} is {m[key]}, expected {exp[key]}")
+        if "gap" in exp:
+            if m["gap"] is None or abs(m["gap"] - exp["gap"]) > exp["gap_tol"]:
+                got = "none" if m["gap"] is None else f"{m['gap']:.4g}"
+                out.append(f"{where}: optimality gap {got}, expected {exp['gap']:.4g} ± {exp['gap_tol']:.4g}")
+        for key, metric in (("straightness_max", "straightness"), ("tracking_error_max", "tracking_error")):
+            if key in exp and not (m.get(metric) is not None and m[metric] <= exp[key]):
+                out.append(f"{where}: {metric} {m.get(metric)}, expected ≤ {exp[key]:.4g}")
+        if "time_max" in exp and not (m["time"] is not None and m["time"] <= exp["time_max"]):
+            out.append(f"{where}: time to converge {m['time']}, expected ≤ {exp['time_max']:.4g} s")
+    return out

@@ -1,0 +1,52 @@
+"""The shipped problem suite: where its files are, and resolving a name to a file.
+
+The files live in the repository's top-level ``problems/`` directory. They reach the
+installed package as ``planner/problems/data/`` (a symbolic link in the source tree
+that the wheel build follows, so a plain ``pip install .`` copies the files); in a
+source checkout without symbolic links the top-level directory is used directly.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from planner.errors import ProblemFileError
+
+__all__ = ["shipped_dir", "shipped", "resolve"]
+
+
+def shipped_dir() -> Path:
+    """The directory holding the shipped ``*.toml`` problems (and their URDF files)."""
+    here = Path(__file__).resolve().parent
+    for folder in (here / "data", here.parent.parent / "problems"):
+        if folder.is_dir() and any(folder.glob("*.toml")):
+            return folder
+    raise ProblemFileError(
+        f"the shipped problems are missing from the installation (looked in {here / 'data'})"
+    )
+
+
+def shipped() -> list[str]:
+    """Names of the shipped problems (file stems), sorted."""
+    return sorted(p.stem for p in shipped_dir().glob("*.toml"))
+
+
+def resolve(path_or_name) -> str:
+    """A path to a problem file: ``path_or_name`` itself when it is an existing file;
+    else the shipped problem of that name, given bare (``hoap2_central_reach``, with or
+    without ``.toml``) or as the repository path ``problems/<name>.toml`` (so the README's
+    commands work from any directory)."""
+    text = os.fspath(path_or_name)
+    if os.path.isfile(text):
+        return text
+    parts = Path(text).parts
+    bare = len(parts) == 1 or (len(parts) == 2 and parts[0] == "problems")
+    stem = parts[-1][:-5] if parts and parts[-1].endswith(".toml") else (parts[-1] if parts else "")
+    candidate = shipped_dir() / f"{stem}.toml"
+    if bare and candidate.is_file():
+        return str(candidate)
+    names = ", ".join(shipped())
+    raise ProblemFileError(
+        f"{text}: no such problem file, and no shipped problem of that name (shipped: {names})", path=text
+    )
