@@ -11,12 +11,15 @@ of intervals (:mod:`planner.ik.intervals`), and choices in it are 1-D problems.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from planner._checks import as_matrix, as_pose, as_vector
 from planner.errors import InvalidInput, Unreachable
 from planner.ik.closed_form import LIMIT_TOL, solve_arrays, solve_scalar, wrist_center
+from planner.ik.follow import HUMANLIKE_WEIGHTS, follow
+from planner.ik.humanlike import HumanlikePosture, posture_from_wrist
 from planner.ik.intervals import Scan, scan_theta1
 
 __all__ = ["ArmarIK"]
@@ -200,6 +203,11 @@ class ArmarIK:
                 return sol
         sc = self.scan(T)
         self._require(sc, T)
+        return self._nearest_in(sc, T, q_ref, wts)[0]
+
+    def _nearest_in(self, sc: Scan, T, q_ref, wts, *, restrict=None) -> tuple[np.ndarray, int, float]:
+        """Minimize the weighted distance over the intervals of ``sc``; ``restrict`` = (s, lo, hi)
+        keeps branch s and the θ1 interval containing [lo, hi] only. Returns (q, s, θ1)."""
         w, R = self._wrist(T), T[:3, :3]
 
         def dist(th, s):
@@ -214,6 +222,8 @@ class ArmarIK:
         d_grid = np.where(sc.ok, (((sc.q - q_ref) ** 2) * wts).sum(axis=-1), np.inf)
         inf = np.array([np.inf])
         for s, ivs in enumerate(sc.branch_intervals):
+            if restrict is not None:
+                ivs = [iv for iv in ivs if s == restrict[0] and iv[0] <= restrict[2] and iv[1] >= restrict[1]]
             if not ivs:
                 continue
             d = d_grid[:, s]
@@ -229,6 +239,8 @@ class ArmarIK:
             cand_s += [s] * (ends.size + len(idx))
             iv_lo += np.repeat(ends[:, 0], 2).tolist() + ends[k, 0].tolist()
             iv_hi += np.repeat(ends[:, 1], 2).tolist() + ends[k, 1].tolist()
+        if not cand_th:
+            raise Unreachable("no feasible θ1 interval is left on this branch")
         th = np.array(cand_th)
         s_arr = np.array(cand_s)
         th = _newton_min(dist, th, s_arr, np.array(br_lo), np.array(br_hi), np.array(iv_lo), np.array(iv_hi))
@@ -237,7 +249,38 @@ class ArmarIK:
         qs = q[rows, s_arr]
         feas = exists[rows, s_arr] & inlim[rows, s_arr].all(axis=-1)
         d = np.where(feas, (((qs - q_ref) ** 2) * wts).sum(axis=-1), np.inf)
-        return qs[int(np.argmin(d))].copy()
+        best = int(np.argmin(d))
+        return qs[best].copy(), int(s_arr[best]), float(th[best])
+
+    # -- human-like postures and trajectories ----------------------------------------
+    def humanlike_posture(self, T) -> HumanlikePosture:
+        """The Soechting & Flanders posture of T's wrist (eqs 26–30, see planner.ik.humanlike).
+
+        ``q_model`` has θ3 wrapped into its joint range; it is not clipped to the limits.
+        """
+        T = self._pose(T)
+        p = posture_from_wrist(self._wrist(T), l_s=self.l_s, l_u=self.l_u, l_f=self.l_f)
+        q = p.q_model.copy()
+        q[2] = self.lower[2] - LIMIT_TOL + (q[2] - self.lower[2] + LIMIT_TOL) % (2 * math.pi)
+        return replace(p, q_model=q)
+
+    def humanlike(self, T) -> np.ndarray:
+        """Asfour & Dillmann, Section IV: the exact solution (7,) nearest to the human-like posture.
+
+        The posture θ1…θ4 of :meth:`humanlike_posture` misses the hand pose; the result
+        is the feasible solution minimizing Σ_{j≤4} (θ_j − θ_j^model)² over every
+        interval and branch (θ5…θ7 follow from the pose). The paper instead moves the
+        elbow height iteratively until the limits hold; the exact intervals make that
+        search unnecessary. Raises :class:`Unreachable` when the pose has no solution.
+        """
+        T = self._pose(T)
+        q_ref = np.zeros(7)
+        q_ref[:4] = self.humanlike_posture(T).q_model
+        return self.nearest(T, q_ref, weights=HUMANLIKE_WEIGHTS)
+
+    def follow(self, Ts, *, q0=None, humanlike: bool = True, pull: float = 0.1, dt: float = 0.01):
+        """Joint trajectory for hand poses Ts (N, 4, 4): see :func:`planner.ik.follow.follow`."""
+        return follow(self, Ts, q0=q0, humanlike=humanlike, pull=pull, dt=dt)
 
     # -- failures -------------------------------------------------------------------
     def _require(self, sc: Scan, T: np.ndarray) -> None:
