@@ -27,6 +27,8 @@ __all__ = [
     "hand_path_G",
     "limit_margin",
     "time_to_converge",
+    "velocity_jump",
+    "path_deviation",
     "optimality_gap",
 ]
 
@@ -125,6 +127,28 @@ def time_to_converge(traj: Trajectory, target, *, tol: float = 1e-3) -> float | 
     outside = np.flatnonzero(~inside)
     k = 0 if outside.size == 0 else outside[-1] + 1
     return float(traj.t[k] - traj.t[0])
+
+
+def velocity_jump(traj: Trajectory) -> float:
+    """max_k max_i |q̇_{k+1,i} − q̇_{k,i}| [rad/s]: the largest change of a joint velocity
+    between consecutive samples. A joint that runs into its limit (or a position jump)
+    shows up as a spike; a continuous-velocity rollout gives about max |q̈|·h."""
+    if len(traj) < 2:
+        raise InvalidInput("a velocity jump needs at least two samples")
+    return float(np.max(np.abs(np.diff(traj.qd, axis=0))))
+
+
+def path_deviation(traj: Trajectory) -> float:
+    """max_k distance of x_k from the straight line through x_0 and x_N, divided by
+    ‖x_N − x_0‖ (0 for a straight hand path; straightness also counts overshoot)."""
+    x = _series(traj, "hand")
+    chord = x[-1] - x[0]
+    d = float(np.linalg.norm(chord))
+    if d <= 0:
+        raise InvalidInput("path deviation is undefined when the hand ends where it started")
+    rel = x - x[0]
+    perp = rel - np.outer(rel @ chord / d**2, chord)
+    return float(np.max(np.linalg.norm(perp, axis=1)) / d)
 
 
 def optimality_gap(traj: Trajectory, arm, **options) -> float:

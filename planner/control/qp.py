@@ -17,8 +17,9 @@ Two ways to solve it:
   step), :class:`DAQPQP` and :class:`QuadprogQP` (dense active-set solvers called
   natively, DAQP warm-started from the previous active set).
 
-OSQP runs with eps_abs = eps_rel = 1e-10 and solution polishing: at the default
-tolerances (1e-3) its steps are far too small near convergence, where c is tiny.
+OSQP runs with eps_abs = eps_rel = 1e-10 and solution polishing, so that active
+bounds hold to 1e-9 rad and the step stays right near convergence, where c is tiny
+(eps_abs is absolute: the fast path also solves in units of the step length).
 """
 
 from __future__ import annotations
@@ -29,9 +30,16 @@ from planner.errors import InvalidInput, SolverError
 
 __all__ = ["qp_problem", "make_qp", "QpsolversQP", "OSQPQP", "DAQPQP", "QuadprogQP", "FAST_SOLVERS"]
 
-OSQP_SETTINGS = {"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True, "max_iter": 20000, "verbose": False}
+OSQP_SETTINGS = {
+    "eps_abs": 1e-10,
+    "eps_rel": 1e-10,
+    "polishing": True,
+    "max_iter": 20000,
+    "check_termination": 5,  # test convergence every 5 ADMM iterations (default 25): ~18 instead of ~32
+    "verbose": False,
+}
 _QPSOLVERS_SETTINGS = {
-    "osqp": {k: v for k, v in OSQP_SETTINGS.items() if k != "verbose"},
+    "osqp": {**{k: v for k, v in OSQP_SETTINGS.items() if k != "verbose"}, "raise_error": False},
     "daqp": {"primal_tol": 1e-12, "dual_tol": 1e-12},
 }
 
@@ -60,6 +68,10 @@ class QpsolversQP:
     def solve(self, P, c, lb, ub) -> np.ndarray:
         import qpsolvers
 
+        if self.name not in qpsolvers.dense_solvers:  # sparse-only solver: give it CSC
+            import scipy.sparse as sp
+
+            P = sp.csc_matrix(P)
         x = qpsolvers.solve_qp(P, c, lb=lb, ub=ub, solver=self.name, initvals=self._x, **self._settings)
         if x is None:
             raise SolverError(
@@ -73,8 +85,9 @@ class OSQPQP:
     """One OSQP workspace for the whole rollout: dense upper-triangular P pattern, A = I;
     each step updates P, c, lb, ub and OSQP warm-starts from the previous (x, y).
 
-    Polishing is switched on (and the step re-solved, warm) only when a bound is within
-    1e-8 of being active: OSQP 1.x prints "Polishing not needed" to stdout at every
+    The problem is solved in units of the unconstrained step length (OSQP's tolerances
+    are absolute). Polishing is switched on (and the step re-solved, warm) only when a
+    bound is within 1e-8 of being active: OSQP 1.x prints "Polishing not needed" to stdout at every
     polished solve with an empty active set, whatever ``verbose`` (osqp/osqp#785), and
     without active bounds the ADMM solution at eps 1e-10 needs no polishing.
     """
@@ -97,17 +110,23 @@ class OSQPQP:
         )
 
     def solve(self, P, c, lb, ub) -> np.ndarray:
+        # OSQP's eps_abs is absolute: solve for y = x / s with s the size of the
+        # unconstrained step (≈ ‖c‖ / ‖P‖), so that y ~ 1 whatever the step length
+        s = float(np.max(np.abs(c))) / float(np.max(np.diag(P)))
+        if not s > 0.0:  # c = 0: the minimizer is the point of the box nearest 0
+            return np.clip(np.zeros_like(c), lb, ub)
         solver = self._solver
-        solver.update(Px=P[self._iu], q=c, l=lb, u=ub)
-        res = solver.solve()
+        lo, hi = lb / s, ub / s
+        solver.update(Px=P[self._iu], q=c / s, l=lo, u=hi)
+        res = solver.solve(raise_error=False)
         self._check(res)
-        x = res.x
-        if np.any(x - lb <= self._ACTIVE) or np.any(ub - x <= self._ACTIVE):
+        y = res.x
+        if np.any(y - lo <= self._ACTIVE) or np.any(hi - y <= self._ACTIVE):
             solver.update_settings(polishing=True)
-            res = solver.solve()
+            res = solver.solve(raise_error=False)
             solver.update_settings(polishing=False)
             self._check(res)
-        return res.x
+        return res.x * s
 
     def _check(self, res) -> None:
         if res.info.status_val != self._osqp.SolverStatus.OSQP_SOLVED:
