@@ -18,6 +18,7 @@ import numpy as np
 from planner._checks import as_matrix, as_pose, as_vector
 from planner.errors import InvalidInput, Unreachable
 from planner.ik.closed_form import LIMIT_TOL, solve_arrays, solve_scalar, wrist_center
+from planner.ik.elbow_height import elbow_height_intervals, solve_elbow_height
 from planner.ik.follow import HUMANLIKE_WEIGHTS, follow
 from planner.ik.humanlike import HumanlikePosture, posture_from_wrist
 from planner.ik.intervals import Scan, scan_theta1
@@ -251,6 +252,18 @@ class ArmarIK:
         d = np.where(feas, (((qs - q_ref) ** 2) * wts).sum(axis=-1), np.inf)
         best = int(np.argmin(d))
         return qs[best].copy(), int(s_arr[best]), float(th[best])
+
+    # -- the paper's elbow-height route (cross-check) ---------------------------------
+    def elbow_height_intervals(self, T) -> list[tuple[float, float]]:
+        """Feasible elbow heights z_e [(lo, hi), ...] in metres (eq. 13 completed; limits ignored)."""
+        T = self._pose(T)
+        return elbow_height_intervals(self.lengths, self._wrist(T))
+
+    def solve_elbow_height(self, T, z_e, *, within_limits: bool = True) -> np.ndarray:
+        """The paper's solutions (k, 7), k ≤ 2, at elbow height z_e [m] (eqs 5–25 corrected)."""
+        if isinstance(z_e, (str, bytes)) or not np.isfinite(np.asarray(z_e, dtype=float)).all():
+            raise InvalidInput(f"z_e must be a finite height in metres, got {z_e!r}")
+        return solve_elbow_height(self, T, float(z_e), within_limits=within_limits)
 
     # -- human-like postures and trajectories ----------------------------------------
     def humanlike_posture(self, T) -> HumanlikePosture:
