@@ -1,8 +1,10 @@
-"""Figures of reaches and comparisons (matplotlib, Agg backend: files, no window).
+"""Figures of reaches and comparisons (matplotlib).
 
-Every function returns a :class:`matplotlib.figure.Figure`; :func:`save` writes one
-atomically. Trajectories are :class:`planner.Trajectory`; hand positions in metres are
-drawn in centimetres, joint angles in degrees.
+Every function returns a :class:`matplotlib.figure.Figure` built without pyplot (no
+window, no global figure state; it renders with the Agg backend, and a notebook shows
+it inline); :func:`save` writes one atomically as PNG. Trajectories are
+:class:`planner.Trajectory`; hand positions in metres are drawn in centimetres, joint
+angles in degrees.
 
 * :func:`hand_paths` — hand paths per controller, 3-D and the three projections, with the
   start and target(s) (Hersch & Billard Figs 5, 6, 9 left);
@@ -14,19 +16,19 @@ drawn in centimetres, joint angles in degrees.
 * :func:`bars` — hand squared jerk and optimality gap per controller (cf. Fig. 8);
 * :func:`joint_velocities` — joint velocities with the target switches marked (Fig. 9 right);
 * :func:`ik_intervals` — the feasible θ1 intervals of a pose and the human-like choice;
-* :func:`follow` — desired and generated hand coordinates over time (Asfour & Dillmann Fig. 8).
+* :func:`follow` — desired and generated wrist coordinates over time (Asfour & Dillmann Fig. 8);
+* :func:`vite_responses` — VITE responses for several gains (Hersch & Billard Fig. 1);
+* :func:`sweep` — a metric against a parameter (Fig. 8).
 """
 
 from __future__ import annotations
 
 import matplotlib
+import mpl_toolkits.mplot3d  # noqa: F401  (registers the "3d" projection)
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from planner._atomic import atomic_path  # noqa: E402
+from planner._atomic import atomic_path
 
 __all__ = [
     "save",
@@ -38,40 +40,53 @@ __all__ = [
     "joint_velocities",
     "ik_intervals",
     "follow",
+    "vite_responses",
+    "sweep",
     "problem_figures",
 ]
 
 _CM = 100.0
 
 
+def _subplots(*args, figsize, **kwargs):
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*args, **kwargs)
+
+
 def _colors(names):
-    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    cycle = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
     return {name: cycle[i % len(cycle)] for i, name in enumerate(names)}
 
 
+def _styles(names):
+    """Colour and line style per name: rows after the fourth are dashed, so that rows
+    drawn on top of each other (e.g. a QP and a closed-form projection) stay visible."""
+    colors = _colors(names)
+    return {name: {"color": colors[name], "ls": "-" if i < 4 else "--"} for i, name in enumerate(names)}
+
+
 def save(fig, path) -> str:
-    """Write ``fig`` to ``path`` (PNG by default) atomically and close it."""
+    """Write ``fig`` to ``path`` as PNG, atomically; returns the path."""
     path = str(path)
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
-    plt.close(fig)
     return path
 
 
 def hand_paths(trajs: dict, *, targets=(), start=None, title: str = ""):
     """Hand paths of ``trajs`` {name: Trajectory}: a 3-D view and the x–y, x–z, y–z
     projections [cm]; ``targets`` (k, 3) [m] drawn as numbered squares, ``start`` (3,)."""
-    fig = plt.figure(figsize=(11, 8.5))
+    fig = Figure(figsize=(11, 8.5))
     ax3 = fig.add_subplot(2, 2, 1, projection="3d")
     planes = [(0, 1, "x", "y"), (0, 2, "x", "z"), (1, 2, "y", "z")]
     axes = [fig.add_subplot(2, 2, k + 2) for k in range(3)]
-    colors = _colors(trajs)
+    styles = _styles(trajs)
     targets = np.atleast_2d(np.asarray(targets, dtype=float)) if len(targets) else np.zeros((0, 3))
     for name, traj in trajs.items():
         x = traj.x * _CM
-        ax3.plot(x[:, 0], x[:, 1], x[:, 2], color=colors[name], label=name, lw=1.6)
+        ax3.plot(x[:, 0], x[:, 1], x[:, 2], label=name, lw=1.6, **styles[name])
         for ax, (i, j, _, _) in zip(axes, planes, strict=True):
-            ax.plot(x[:, i], x[:, j], color=colors[name], lw=1.6, label=name)
+            ax.plot(x[:, i], x[:, j], lw=1.6, label=name, **styles[name])
     marks = []
     if start is not None:
         marks.append(("start", np.asarray(start) * _CM, "o"))
@@ -104,8 +119,8 @@ def joints(trajs: dict, arm, *, title: str = "", switch_times=()):
     n = arm.n
     cols = 2 if n > 3 else 1
     rows = int(np.ceil(n / cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(11, 2.3 * rows + 0.6), squeeze=False, sharex=True)
-    colors = _colors(trajs)
+    fig, axes = _subplots(rows, cols, figsize=(11, 2.3 * rows + 0.6), squeeze=False, sharex=True)
+    styles = _styles(trajs)
     lo, hi = np.degrees(arm.lower), np.degrees(arm.upper)
     for i in range(rows * cols):
         ax = axes.flat[i]
@@ -121,7 +136,7 @@ def joints(trajs: dict, arm, *, title: str = "", switch_times=()):
         ax.axhline(lo[i], color="tab:red", lw=0.8)
         ax.axhline(hi[i], color="tab:red", lw=0.8)
         for (name, traj), v in zip(trajs.items(), vals, strict=True):
-            ax.plot(traj.t, v, color=colors[name], lw=1.4, label=name)
+            ax.plot(traj.t, v, lw=1.4, label=name, **styles[name])
         for ts in switch_times:
             ax.axvline(ts, color="0.4", ls=":", lw=1)
         ax.set_ylim(ymin, ymax)
@@ -141,23 +156,23 @@ def _bell(t: np.ndarray, distance: float, duration: float) -> np.ndarray:
 
 
 def speed_profiles(trajs: dict, *, title: str = ""):
-    """Left: hand speed ‖ẋ‖ [cm/s] over time, each with (dashed) the minimum-jerk bell of
+    """Left: hand speed ‖ẋ‖ [cm/s] over time, each with (dotted) the minimum-jerk bell of
     the same straight-line distance and duration. Right: speed / peak against t / T,
     with the bell 30 s²(1 − s)² / 1.875."""
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
-    colors = _colors(trajs)
+    fig, (a, b) = _subplots(1, 2, figsize=(11, 4))
+    styles = _styles(trajs)
     for name, traj in trajs.items():
         v = np.linalg.norm(np.gradient(traj.x, traj.t, axis=0), axis=1) * _CM
         dist = float(np.linalg.norm(traj.x[-1] - traj.x[0])) * _CM
-        a.plot(traj.t, v, color=colors[name], lw=1.5, label=name)
-        a.plot(traj.t, _bell(traj.t, dist, traj.duration), color=colors[name], lw=1, ls="--")
+        a.plot(traj.t, v, lw=1.5, label=name, **styles[name])
+        a.plot(traj.t, _bell(traj.t, dist, traj.duration), color=styles[name]["color"], lw=1, ls=":")
         if v.max() > 0:
-            b.plot((traj.t - traj.t[0]) / traj.duration, v / v.max(), color=colors[name], lw=1.5, label=name)
+            b.plot((traj.t - traj.t[0]) / traj.duration, v / v.max(), lw=1.5, label=name, **styles[name])
     s = np.linspace(0, 1, 200)
     b.plot(s, 30 * s**2 * (1 - s) ** 2 / 1.875, color="k", ls="--", lw=1.5, label="minimum jerk")
     a.set_xlabel("t [s]")
     a.set_ylabel("hand speed [cm/s]")
-    a.set_title("speed (dashed: minimum-jerk bell, same distance and duration)", fontsize=9)
+    a.set_title("speed (dotted: minimum-jerk bell, same distance and duration)", fontsize=9)
     b.set_xlabel("t / T")
     b.set_ylabel("speed / peak speed")
     b.set_title("normalized profiles", fontsize=9)
@@ -188,7 +203,7 @@ def weight_ratio(traj, arm, *, gamma: float | None = None, title: str = ""):
     g = gamma if gamma is not None else traj.info.get("gamma", 1.0)
     if series is None:
         series = np.array([jla_ratio(q, arm.lower, arm.upper, g) for q in traj.q])
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (a, b) = _subplots(1, 2, figsize=(11, 4))
     u = np.linspace(0, 1, 300)
     a.plot(u, jla_ratio(arm.lower + u[:, None] * (arm.upper - arm.lower), arm.lower, arm.upper, g)[:, 0], "k")
     a.set_xlabel("(θ − θ_min) / (θ_max − θ_min)")
@@ -212,7 +227,7 @@ def bars(records: list, *, title: str = ""):
     """Hand squared jerk [m²/s⁵] (log scale) and optimality gap per row, from
     :func:`planner.report.records` of one problem."""
     names = [r["controller"] for r in records]
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 0.5 * len(names) + 2.2))
+    fig, (a, b) = _subplots(1, 2, figsize=(11, 0.5 * len(names) + 2.2))
     colors = _colors(names)
     y = np.arange(len(names))
     jerk = [r["jerk"] for r in records]
@@ -247,7 +262,7 @@ def bars(records: list, *, title: str = ""):
 def joint_velocities(traj, arm, *, switch_times=(), title: str = ""):
     """Joint velocities [deg/s] over time, the target switches as vertical bars
     (Hersch & Billard Fig. 9 right)."""
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = _subplots(figsize=(9, 4))
     for i in range(arm.n):
         ax.plot(traj.t, np.degrees(traj.qd[:, i]), lw=1.5, label=arm.joint_names[i])
     for ts in switch_times:
@@ -269,7 +284,7 @@ def ik_intervals(ik, T, *, chosen=None, posture=None, samples: int = 721, title:
     arm = ik.arm if hasattr(ik, "arm") else None
     lo = arm.lower[0] if arm is not None else -np.pi / 2
     hi = arm.upper[0] if arm is not None else np.pi / 2
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = _subplots(figsize=(9, 4))
     for k, (a, b) in enumerate(ik.intervals(T)):
         ax.axvspan(
             np.degrees(a),
@@ -312,21 +327,79 @@ def ik_intervals(ik, T, *, chosen=None, posture=None, samples: int = 721, title:
     return fig
 
 
-def follow(desired: np.ndarray, trajs: dict, t: np.ndarray, *, title: str = ""):
-    """Hand x, y, z [cm] over time: ``desired`` (N, 3) [m] dashed, each of ``trajs``
-    {name: (N, 3) positions or Trajectory} solid (Asfour & Dillmann Fig. 8)."""
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    colors = _colors(trajs)
-    for i, (ax, c) in enumerate(zip(axes, "xyz", strict=True)):
-        ax.plot(t, desired[:, i] * _CM, "k--", lw=1.6, label="desired")
-        for name, x in trajs.items():
-            x = x.x if hasattr(x, "x") else np.asarray(x)
-            ax.plot(t[: len(x)], x[:, i] * _CM, color=colors[name], lw=1.2, label=name)
+def follow(t: np.ndarray, desired: np.ndarray, series: dict, *, title: str = ""):
+    """Asfour & Dillmann Fig. 8: x, y, z [cm] over time ``t`` (N,) of the ``desired``
+    (N, 3) [m] trajectory (dashed) and of each of ``series`` {name: (N, 3)} (solid), and
+    in a fourth panel their distance to the desired one [m] on a log scale."""
+    fig, axes = _subplots(4, 1, figsize=(9, 9), sharex=True)
+    styles = _styles(series)
+    for i, (ax, c) in enumerate(zip(axes[:3], "xyz", strict=True)):
+        ax.plot(t, desired[:, i] * _CM, "k--", lw=1.8, label="desired", zorder=5)
+        for name, x in series.items():
+            ax.plot(t, x[:, i] * _CM, lw=1.3, label=name, **styles[name])
         ax.set_ylabel(f"{c} [cm]")
         ax.grid(True, alpha=0.3)
+    for name, x in series.items():
+        err = np.maximum(np.linalg.norm(x - desired, axis=1), 1e-16)
+        axes[3].semilogy(t, err, lw=1.3, label=name, **styles[name])
+    axes[3].set_ylabel("distance to desired [m]")
+    axes[3].grid(True, alpha=0.3)
     axes[0].legend(fontsize=8, loc="best")
     axes[-1].set_xlabel("t [s]")
-    fig.suptitle(title or "hand position: desired (dashed) and generated")
+    fig.suptitle(title or "desired (dashed) and generated trajectories")
+    fig.tight_layout()
+    return fig
+
+
+def vite_responses(gains, *, steps: int = 300, r0: float = 0.0, r_target: float = 1.0, title: str = ""):
+    """Hersch & Billard Fig. 1: the VITE response r(t) of eq. 3 from rest, for each
+    (α, β) in ``gains``: the Euler recurrence (eqs 6–7, markers every 10 steps) and the
+    exact solution of the continuous equation (line)."""
+    from planner.control import analytic_response, vite_rollout
+
+    fig, ax = _subplots(figsize=(9, 4.5))
+    t = np.arange(steps + 1)
+    for k, (alpha, beta) in enumerate(gains):
+        color = _colors(range(len(gains)))[k]
+        ax.plot(
+            t,
+            analytic_response(t, [r0], [r_target], alpha=alpha, beta=beta)[:, 0],
+            color=color,
+            lw=1.5,
+            label=f"α = {alpha:g}, β = {beta:g}",
+        )
+        ax.plot(
+            t[::10],
+            vite_rollout([r0], [r_target], steps, alpha=alpha, beta=beta)[::10, 0],
+            "o",
+            ms=3,
+            color=color,
+        )
+    ax.axhline(r_target, color="k", lw=0.8, ls=":")
+    ax.set_xlabel("t [steps]")
+    ax.set_ylabel("r")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "VITE response (line: eq. 3 exact; markers: Euler steps, eqs 6–7)")
+    fig.tight_layout()
+    return fig
+
+
+def sweep(x, series: dict, *, xlabel: str, ylabel: str, logy: bool = False, title: str = ""):
+    """One line with markers per entry of ``series`` {name: values (len(x),)} against
+    ``x`` (e.g. Hersch & Billard Fig. 8: G against the weight of the cartesian VITE)."""
+    fig, ax = _subplots(figsize=(8, 4.5))
+    for name, y in series.items():
+        ax.plot(x, y, "o-", lw=1.5, label=name)
+    ax.set_xscale("log")
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title)
     fig.tight_layout()
     return fig
 
@@ -346,12 +419,21 @@ def problem_figures(result, folder) -> list[str]:
         out.append(save(fig, os.path.join(folder, f"{p.name}_{what}.png")))
 
     if p.follow_poses is not None:
-        desired = p.follow_poses[:, :3, 3]
-        t = np.arange(len(desired)) * p.follow_dt
-        put(
-            follow(desired, {n: r for n, r in trajs.items() if r.x.shape == desired.shape}, t, title=p.name),
-            "follow",
-        )
+        from planner.ik import ArmarIK
+
+        ik, l_h = ArmarIK(p.arm), p.arm.dh.lengths["l_h"]
+        wrist = p.follow_poses[:, :3, 3] - l_h * p.follow_poses[:, :3, 0]  # w = p − l_h·n (eq. 4)
+        series = {
+            "Soechting–Flanders posture": np.array(
+                [ik.humanlike_posture(T).wrist_model for T in p.follow_poses]
+            )
+        }
+        for name, traj in trajs.items():
+            if len(traj) == len(wrist):
+                F = p.arm.fk_batch(traj.q)
+                series[name] = F[:, :3, 3] - l_h * F[:, :3, 0]
+        t = np.arange(len(wrist)) * p.follow_dt
+        put(follow(t, wrist, series, title=f"{p.name}: wrist position, desired and generated"), "follow")
     else:
         targets = [p.target[:3, 3] if p.target.shape == (4, 4) else p.target]
         targets += [tg[:3, 3] if tg.shape == (4, 4) else tg for _, tg in p.switches]

@@ -26,7 +26,8 @@ Metrics of every row (:mod:`planner.metrics`):
   Hersch & Billard Fig. 7); ``limit_violation``: a hit, or a margin below −1e-9 rad;
 * ``gap`` = J / J* − 1 (:func:`planner.metrics.optimality_gap`; ``None`` for a follow
   problem, whose optimum is not a reach); ``final_error`` [m];
-* follow rows: ``tracking_error`` = max_k ‖x_k − p_k‖ [m] against the object trajectory.
+* follow rows: ``tracking_error`` = max_k ‖x_k − p_k‖ [m] against the object trajectory,
+  and ``jumps``, the samples where the IK had to leave its θ1 interval or branch.
 """
 
 from __future__ import annotations
@@ -65,13 +66,14 @@ class ProblemResult:
     failures: list = field(default_factory=list)
 
 
-def work_units(problem: Problem, controllers=None) -> int:
-    """How many solver runs :func:`run` makes (for a progress bar)."""
+def work_units(problem: Problem, controllers=None, *, baseline: bool = True, gaps: bool = True) -> int:
+    """How many solver runs :func:`run` makes with these options (for a progress bar)."""
     n = len(_selected(problem, controllers))
+    retimed = baseline and problem.v_max is not None
     if problem.follow_poses is not None:
-        return n + (problem.v_max is not None)
-    retimed = problem.v_max is not None
-    return 2 * n + 2 + 2 * retimed  # rollouts, gaps, optimal (+ its gap), retimed (+ its gap)
+        return n + retimed
+    rows = n + baseline + retimed  # rollouts, optimal, optimal-retimed
+    return rows + gaps * rows
 
 
 def _selected(problem: Problem, names):
@@ -82,13 +84,6 @@ def _selected(problem: Problem, names):
         if name not in known:
             raise InvalidInput(f"{problem.path}: no controller {name!r}; controllers: {', '.join(known)}")
     return [known[n] for n in names]
-
-
-def _as_traj(result, problem: Problem, dt: float) -> Trajectory:
-    if isinstance(result, Trajectory):
-        return result
-    q = np.asarray(result, dtype=float)
-    return Trajectory(np.arange(len(q)) * dt, q, arm=problem.arm)
 
 
 def _rollout(problem: Problem, ctrl) -> Trajectory:
@@ -125,8 +120,8 @@ def _humanlike(problem: Problem, duration: float) -> Trajectory:
 def _follow(problem: Problem, ctrl) -> Trajectory:
     from planner.ik import ArmarIK
 
-    q = ArmarIK(problem.arm).follow(problem.follow_poses, q0=problem.q0, **ctrl.options)
-    return _as_traj(q, problem, problem.follow_dt)
+    ik = ArmarIK(problem.arm)
+    return ik.follow(problem.follow_poses, q0=problem.q0, dt=problem.follow_dt, **ctrl.options)
 
 
 def _optimal(problem: Problem, duration: float, seed: Trajectory | None) -> Trajectory:
@@ -174,6 +169,7 @@ def _metrics(traj: Trajectory, problem: Problem, *, gap: bool, progress) -> dict
         if len(P) == len(traj.x):
             m["tracking_error"] = float(np.max(np.linalg.norm(traj.x - P, axis=1)))
         m["converged"] = bool(m["final_error"] <= CONVERGE_TOL)
+        m["jumps"] = len(traj.info.get("jumps", []))
     elif gap:
         progress("gap")
         m["gap"] = metrics.optimality_gap(traj, problem.arm, knots=problem.optimizer["knots"])
@@ -190,10 +186,13 @@ def _reference(problem: Problem, rows: dict) -> Row:
     return next(iter(rows.values()))
 
 
-def run(problem: Problem, *, controllers=None, baseline: bool = True, progress=None) -> ProblemResult:
+def run(
+    problem: Problem, *, controllers=None, baseline: bool = True, gaps: bool = True, progress=None
+) -> ProblemResult:
     """Run the selected controllers (names; default all) of ``problem`` and, with
     ``baseline``, the optimal baseline and its retimed version; compute every row's
-    metrics and check the file's expectations (:func:`check`).
+    metrics (with ``gaps``, the optimality gap: one optimization per row) and check the
+    file's expectations (:func:`check`).
 
     ``progress(label)`` is called before each solver run (see :func:`work_units`).
     Solver failures propagate (:class:`~planner.errors.SolverError`).
@@ -240,7 +239,7 @@ def run(problem: Problem, *, controllers=None, baseline: bool = True, progress=N
         first = next(iter(rows.values()))
         rows["retimed"] = Row("retimed", "retimed", _retimed(problem, first.traj))
     for row in rows.values():
-        row.metrics = _metrics(row.traj, problem, gap=not follow, progress=step)
+        row.metrics = _metrics(row.traj, problem, gap=gaps and not follow, progress=step)
     result = ProblemResult(problem, rows)
     result.failures = check(result)
     return result
