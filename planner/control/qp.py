@@ -39,7 +39,14 @@ OSQP_SETTINGS = {
     "verbose": False,
 }
 _QPSOLVERS_SETTINGS = {
-    "osqp": {**{k: v for k, v in OSQP_SETTINGS.items() if k != "verbose"}, "raise_error": False},
+    # cold-started at every call: 1e-12, so that flat directions of the cost (cartesian
+    # mode, curvature λ² ≪ JᵀJ) are resolved to ~1e-8 rad like the warm-started fast path
+    "osqp": {
+        **{k: v for k, v in OSQP_SETTINGS.items() if k != "verbose"},
+        "eps_abs": 1e-12,
+        "eps_rel": 1e-12,
+        "raise_error": False,
+    },
     "daqp": {"primal_tol": 1e-12, "dual_tol": 1e-12},
 }
 
@@ -56,37 +63,54 @@ def qp_problem(J, e, d, w_theta, w_x, *, out_P=None, out_c=None):
     return P, c
 
 
+def _unit_scaled(P, c, lb, ub):
+    """The same QP in units where the step and the cost are O(1): x = s·y with
+    s = max|c| / max diag P, cost divided by s²·max diag P. Returns (P', c', lb', ub', s);
+    s = 0 when c = 0. OSQP's tolerances are absolute, so without this a step of 1e-8
+    (near convergence) or a flat direction of the cost (cartesian damping λ² ≪ JᵀJ) is
+    solved only to the absolute tolerance."""
+    pmax = float(np.max(np.diag(P)))
+    cmax = float(np.max(np.abs(c)))
+    if not cmax > 0.0:
+        return P, c, lb, ub, 0.0
+    s = cmax / pmax
+    return P / pmax, c / cmax, lb / s, ub / s, s
+
+
 class QpsolversQP:
     """Solve through ``qpsolvers.solve_qp`` with the named solver (tight tolerances for
-    OSQP and DAQP), warm-started from the previous solution."""
+    OSQP and DAQP, unit-scaled problem), warm-started from the previous solution."""
 
     def __init__(self, solver: str, n: int):
         self.name = solver
         self._settings = _QPSOLVERS_SETTINGS.get(solver, {})
-        self._x = None
+        self._y = None
 
     def solve(self, P, c, lb, ub) -> np.ndarray:
         import qpsolvers
 
+        P, c, lb, ub, s = _unit_scaled(P, c, lb, ub)
+        if s == 0.0:  # c = 0: the minimizer is the point of the box nearest 0
+            return np.clip(np.zeros_like(c), lb, ub)
         if self.name not in qpsolvers.dense_solvers:  # sparse-only solver: give it CSC
             import scipy.sparse as sp
 
             P = sp.csc_matrix(P)
-        x = qpsolvers.solve_qp(P, c, lb=lb, ub=ub, solver=self.name, initvals=self._x, **self._settings)
-        if x is None:
+        y = qpsolvers.solve_qp(P, c, lb=lb, ub=ub, solver=self.name, initvals=self._y, **self._settings)
+        if y is None:
             raise SolverError(
                 f"qpsolvers/{self.name} found no solution of the projection QP", solver=self.name
             )
-        self._x = x
-        return x
+        self._y = y
+        return y * s
 
 
 class OSQPQP:
     """One OSQP workspace for the whole rollout: dense upper-triangular P pattern, A = I;
     each step updates P, c, lb, ub and OSQP warm-starts from the previous (x, y).
 
-    The problem is solved in units of the unconstrained step length (OSQP's tolerances
-    are absolute). Polishing is switched on (and the step re-solved, warm) only when a
+    The problem is solved in unit scale (:func:`_unit_scaled`; OSQP's tolerances are
+    absolute). Polishing is switched on (and the step re-solved, warm) only when a
     bound is within 1e-8 of being active: OSQP 1.x prints "Polishing not needed" to stdout at every
     polished solve with an empty active set, whatever ``verbose`` (osqp/osqp#785), and
     without active bounds the ADMM solution at eps 1e-10 needs no polishing.
@@ -110,14 +134,11 @@ class OSQPQP:
         )
 
     def solve(self, P, c, lb, ub) -> np.ndarray:
-        # OSQP's eps_abs is absolute: solve for y = x / s with s the size of the
-        # unconstrained step (≈ ‖c‖ / ‖P‖), so that y ~ 1 whatever the step length
-        s = float(np.max(np.abs(c))) / float(np.max(np.diag(P)))
-        if not s > 0.0:  # c = 0: the minimizer is the point of the box nearest 0
+        P, c, lo, hi, s = _unit_scaled(P, c, lb, ub)
+        if s == 0.0:  # c = 0: the minimizer is the point of the box nearest 0
             return np.clip(np.zeros_like(c), lb, ub)
         solver = self._solver
-        lo, hi = lb / s, ub / s
-        solver.update(Px=P[self._iu], q=c / s, l=lo, u=hi)
+        solver.update(Px=P[self._iu], q=c, l=lo, u=hi)
         res = solver.solve(raise_error=False)
         self._check(res)
         y = res.x
