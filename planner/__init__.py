@@ -1,6 +1,6 @@
 """planner: optimization-based motion planning of redundant robot arms."""
 
-from planner import ik, kinematics, metrics, problems, robots
+from planner import control, ik, kinematics, metrics, problems, robots
 from planner.errors import InvalidInput, PlannerError, ProblemFileError, SolverError, Unreachable
 from planner.trajectory import Trajectory
 
@@ -11,6 +11,7 @@ __all__ = [
     "SolverError",
     "ProblemFileError",
     "Trajectory",
+    "control",
     "ik",
     "kinematics",
     "metrics",
