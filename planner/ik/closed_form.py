@@ -127,7 +127,7 @@ def _wrap(x: float, lo: float) -> float:
     return lo - LIMIT_TOL + (x - lo + LIMIT_TOL) % _TWO_PI
 
 
-def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True):
+def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins: bool = False):
     """Vectorized closed form: w (..., 3), R (..., 3, 3), θ1 (...) broadcast together.
 
     Returns
@@ -140,6 +140,9 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True):
         The branch exists (the pose is reachable at that θ1, limits ignored).
     inlim : ndarray (..., 2, 7) bool
         Joint j of that branch is within its limits (± ``LIMIT_TOL``).
+    margin : ndarray (..., 2, 4), only when ``margins``
+        For θ3, θ5, θ6, θ7: the signed circular distance (rad) of the angle to its range,
+        > 0 inside, < 0 outside; continuous in θ1 (the limits without closed form).
     """
     ls, lu, lf = lengths
     lower = np.asarray(lower, dtype=float)
@@ -201,10 +204,22 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True):
     q[..., 6] = th7
     inlim = (q >= lower - tol) & (q <= upper + tol)
     exists = np.broadcast_to(ex(exists1), shape + (2,))
+    margin = _circular_margin(q[..., _SCANNED], lower[_SCANNED], upper[_SCANNED]) if margins else None
     if clip:
         np.clip(q, lower, upper, out=q)
     q[~exists] = np.nan
+    if margins:
+        return q, exists, inlim, margin
     return q, exists, inlim
+
+
+_SCANNED = [2, 4, 5, 6]  # θ3, θ5, θ6, θ7: the limits without a closed form in θ1
+
+
+def _circular_margin(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Signed angular distance of x to the arc [lo, hi]: positive inside, negative outside."""
+    x = lo + np.mod(x - lo, _TWO_PI)
+    return np.where(x <= hi, np.minimum(x - lo, hi - x), -np.minimum(x - hi, lo + _TWO_PI - x))
 
 
 def _wrap_arr(x: np.ndarray, lo: float) -> np.ndarray:

@@ -27,7 +27,10 @@ multi-section (33 sub-intervals per round, i.e. bisection 5 bits at a time) unti
 bracket is below 1e-13 rad. Interval ends at the closed-form events are exact (the
 grid contains them); the others are exact to ~1e-13 rad. A feasible window narrower
 than the grid step (≈ 2.6 mrad by default) that does not contain a closed-form
-breakpoint can be missed: that is the limit of the scan.
+breakpoint is searched for with the margins of θ3, θ5, θ6, θ7 (signed distances to the
+ranges, continuous in θ1): in cells whose two ends violate different joints, and around
+grid maxima of a violated margin that could reach 0 within a cell, the largest
+smallest-margin is located by the same multi-section (see ``_hidden_windows``).
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ __all__ = ["Scan", "scan_theta1", "closed_form_breakpoints", "merge_intervals"]
 
 N_SCAN = 1200  # grid points over the full θ1 range (π rad for Table I)
 _SECTIONS = 33
+_CLOSED = [0, 1, 3]  # θ1, θ2, θ4: the limits with closed-form events
 _BRACKET_TOL = 1e-13
 _MAX_ROUNDS = 16  # 33¹⁶ ≫ π / 1e-13: never reached unless the bracket stops shrinking
 
@@ -124,10 +128,61 @@ def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN) -> Scan:
         m = max(3, int(math.ceil((b - a) / step)))
         pieces.append(np.linspace(a, b, m + 1)[1:])
     theta = np.concatenate(pieces)
-    q, exists, inlim = solve_arrays(lengths, lower, upper, w, R, theta)
+    q, exists, inlim, margin = solve_arrays(lengths, lower, upper, w, R, theta, margins=True)
     ok = exists & inlim.all(axis=-1)
+    hidden = _hidden_windows(lengths, lower, upper, w, R, theta, exists & inlim[..., _CLOSED].all(-1), margin)
+    if hidden.size:
+        theta = np.sort(np.concatenate([theta, hidden]))
+        q, exists, inlim = solve_arrays(lengths, lower, upper, w, R, theta)
+        ok = exists & inlim.all(axis=-1)
     branch = tuple(_refine(lengths, lower, upper, w, R, theta, ok[:, s], s) for s in (0, 1))
     return Scan(theta=theta, q=q, ok=ok, branch_intervals=branch)
+
+
+def _hidden_windows(lengths, lower, upper, w, R, theta, base_ok, margin) -> np.ndarray:
+    """Feasible θ1 inside windows narrower than the grid step, found by maximizing the margin.
+
+    ``margin`` (M, 2, 4) holds the signed distances of θ3, θ5, θ6, θ7 to their ranges
+    (continuous in θ1). Between two infeasible grid points a window can exist only if
+    (a) the sets of violated joints at the two ends are disjoint (each violation ends
+    inside the cell), or (b) a violated joint's margin has a local maximum on the grid
+    that could rise to 0 within a cell (m_i plus twice its drop to the neighbours ≥ 0;
+    for a smooth peak the rise within a cell is at most the drop). Those brackets are
+    searched for the maximum of the smallest margin by vectorized 33-point sections;
+    returns the feasible θ1 values found (to be added to the grid).
+    """
+    found = []
+    for s in (0, 1):
+        mj = np.where(base_ok[:, s, None], margin[:, s], -np.inf)  # (M, 4)
+        viol = mj < 0
+        bad = viol.any(axis=1) & base_ok[:, s]
+        i = np.flatnonzero(bad[:-1] & bad[1:] & ~(viol[:-1] & viol[1:]).any(axis=1))
+        a_list, b_list = [theta[i]], [theta[i + 1]]
+        left, mid, right = mj[:-2], mj[1:-1], mj[2:]
+        with np.errstate(invalid="ignore"):
+            rise = np.maximum(mid - left, mid - right)
+        peak = (mid < 0) & (mid >= left) & (mid >= right) & np.isfinite(left) & np.isfinite(right)
+        k = np.flatnonzero((peak & (mid + 2.0 * rise >= 0)).any(axis=1)) + 1
+        a_list.append(theta[k - 1])
+        b_list.append(theta[k + 1])
+        a, b = np.concatenate(a_list), np.concatenate(b_list)
+        if not a.size:
+            continue
+        frac = np.linspace(0.0, 1.0, _SECTIONS)
+        rows = np.arange(len(a))
+        for _ in range(_MAX_ROUNDS):
+            pts = a[:, None] + (b - a)[:, None] * frac
+            _, ex, il, mg = solve_arrays(lengths, lower, upper, w, R, pts, margins=True)
+            feas = ex[..., s] & il[..., s, :].all(axis=-1)
+            done = feas.any(axis=1)
+            if done.all() or np.max(b - a) < _BRACKET_TOL:
+                break
+            val = np.where(ex[..., s] & il[..., s, _CLOSED].all(axis=-1), mg[..., s, :].min(axis=-1), -np.inf)
+            j = np.argmax(val, axis=1)
+            a = np.where(done, a, pts[rows, np.maximum(j - 1, 0)])
+            b = np.where(done, b, pts[rows, np.minimum(j + 1, _SECTIONS - 1)])
+        found.append(pts[feas])
+    return np.concatenate(found) if found else np.empty(0)
 
 
 def _refine(lengths, lower, upper, w, R, theta, ok, s) -> list[tuple[float, float]]:
