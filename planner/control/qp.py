@@ -17,9 +17,10 @@ Two ways to solve it:
   step), :class:`DAQPQP` and :class:`QuadprogQP` (dense active-set solvers called
   natively, DAQP warm-started from the previous active set).
 
-OSQP runs with eps_abs = eps_rel = 1e-10 and solution polishing, so that active
-bounds hold to 1e-9 rad and the step stays right near convergence, where c is tiny
-(eps_abs is absolute: the fast path also solves in units of the step length).
+OSQP runs with eps_abs = eps_rel = 1e-12 on the problem in unit scale (step and cost
+O(1), see :func:`_unit_scaled`; OSQP's eps_abs is absolute) and with solution
+polishing, so that active bounds hold to 1e-9 rad and the step stays right near
+convergence, where c is tiny.
 """
 
 from __future__ import annotations
@@ -31,22 +32,17 @@ from planner.errors import InvalidInput, SolverError
 __all__ = ["qp_problem", "make_qp", "QpsolversQP", "OSQPQP", "DAQPQP", "QuadprogQP", "FAST_SOLVERS"]
 
 OSQP_SETTINGS = {
-    "eps_abs": 1e-10,
-    "eps_rel": 1e-10,
+    # in unit scale (_unit_scaled): relative to the step; 1e-10 leaves flat directions of the
+    # cost (cartesian mode, curvature λ² ≪ JᵀJ) resolved only to ~1e-6 rad over a reach
+    "eps_abs": 1e-12,
+    "eps_rel": 1e-12,
     "polishing": True,
     "max_iter": 20000,
     "check_termination": 5,  # test convergence every 5 ADMM iterations (default 25): ~18 instead of ~32
     "verbose": False,
 }
 _QPSOLVERS_SETTINGS = {
-    # cold-started at every call: 1e-12, so that flat directions of the cost (cartesian
-    # mode, curvature λ² ≪ JᵀJ) are resolved to ~1e-8 rad like the warm-started fast path
-    "osqp": {
-        **{k: v for k, v in OSQP_SETTINGS.items() if k != "verbose"},
-        "eps_abs": 1e-12,
-        "eps_rel": 1e-12,
-        "raise_error": False,
-    },
+    "osqp": {**{k: v for k, v in OSQP_SETTINGS.items() if k != "verbose"}, "raise_error": False},
     "daqp": {"primal_tol": 1e-12, "dual_tol": 1e-12},
 }
 
@@ -110,10 +106,14 @@ class OSQPQP:
     each step updates P, c, lb, ub and OSQP warm-starts from the previous (x, y).
 
     The problem is solved in unit scale (:func:`_unit_scaled`; OSQP's tolerances are
-    absolute). Polishing is switched on (and the step re-solved, warm) only when a
-    bound is within 1e-8 of being active: OSQP 1.x prints "Polishing not needed" to stdout at every
-    polished solve with an empty active set, whatever ``verbose`` (osqp/osqp#785), and
-    without active bounds the ADMM solution at eps 1e-10 needs no polishing.
+    absolute). The data updates and the solve call OSQP's extension object
+    (``osqp.OSQP._solver``, osqp ≥ 1.0) directly: the public ``update``/``solve``
+    wrappers add ~35 µs of Python per step (bookkeeping for derivatives, a namespace
+    of the info fields). Polishing is switched on (and the step re-solved, warm) only
+    when a bound is within 1e-8 of being active: OSQP 1.x prints "Polishing not
+    needed" to stdout at every polished solve with an empty active set, whatever
+    ``verbose`` (osqp/osqp#785), and without an active bound the ADMM solution at
+    eps 1e-12 needs no polishing.
     """
 
     name = "osqp"
@@ -123,7 +123,7 @@ class OSQPQP:
         import osqp
         import scipy.sparse as sp
 
-        self._osqp = osqp
+        self._solved = osqp.SolverStatus.OSQP_SOLVED
         rows, cols = np.tril_indices(n)  # (col, row) pairs of the upper triangle, column-major
         self._iu = (cols, rows)
         pattern = sp.csc_matrix(np.triu(np.ones((n, n)) + np.eye(n)))
@@ -132,29 +132,38 @@ class OSQPQP:
         self._solver.setup(
             pattern, np.zeros(n), sp.identity(n, format="csc"), -np.ones(n), np.ones(n), **settings
         )
+        self._ext = self._solver._solver
+        self._q, self._l, self._u = np.empty(n), np.empty(n), np.empty(n)
 
     def solve(self, P, c, lb, ub) -> np.ndarray:
-        P, c, lo, hi, s = _unit_scaled(P, c, lb, ub)
-        if s == 0.0:  # c = 0: the minimizer is the point of the box nearest 0
+        pmax = float(P.diagonal().max())
+        cmax = float(np.abs(c).max())
+        if not cmax > 0.0:  # c = 0: the minimizer is the point of the box nearest 0
             return np.clip(np.zeros_like(c), lb, ub)
-        solver = self._solver
-        solver.update(Px=P[self._iu], q=c, l=lo, u=hi)
-        res = solver.solve(raise_error=False)
-        self._check(res)
-        y = res.x
-        if np.any(y - lo <= self._ACTIVE) or np.any(hi - y <= self._ACTIVE):
-            solver.update_settings(polishing=True)
-            res = solver.solve(raise_error=False)
-            solver.update_settings(polishing=False)
-            self._check(res)
-        return res.x * s
+        s = cmax / pmax  # unit scale, as _unit_scaled
+        q, lo, hi = self._q, self._l, self._u
+        np.multiply(c, 1.0 / cmax, out=q)
+        np.multiply(lb, 1.0 / s, out=lo)
+        np.multiply(ub, 1.0 / s, out=hi)
+        ext = self._ext
+        ext.update_data_vec(q=q, l=lo, u=hi)
+        ext.update_data_mat(P_x=P[self._iu] * (1.0 / pmax), P_i=None, A_x=None, A_i=None)
+        ext.solve()
+        self._check()
+        y = ext.solution.x
+        if (y - lo).min() <= self._ACTIVE or (hi - y).min() <= self._ACTIVE:
+            self._solver.update_settings(polishing=True)
+            ext.solve()
+            self._solver.update_settings(polishing=False)
+            self._check()
+            y = ext.solution.x
+        return y * s
 
-    def _check(self, res) -> None:
-        if res.info.status_val != self._osqp.SolverStatus.OSQP_SOLVED:
+    def _check(self) -> None:
+        info = self._ext.info
+        if info.status_val != self._solved:
             raise SolverError(
-                f"OSQP did not solve the projection QP: {res.info.status}",
-                status=res.info.status,
-                solver="osqp",
+                f"OSQP did not solve the projection QP: {info.status}", status=info.status, solver="osqp"
             )
 
 
