@@ -1,0 +1,182 @@
+"""ArmarIK.nearest (eq. 5 of Hersch & Billard), the z_e route, humanlike and follow."""
+
+import numpy as np
+import pytest
+
+import planner as pl
+from planner.ik.humanlike import soechting_flanders
+from planner.kinematics import dh_fk
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return pl.robots.armar7()
+
+
+@pytest.fixture(scope="module")
+def ik(arm):
+    return pl.ik.ArmarIK(arm)
+
+
+def test_nearest_recovers_q(arm, ik):
+    rng = np.random.default_rng(10)
+    for _ in range(300):
+        q = rng.uniform(arm.lower, arm.upper)
+        if q[3] < 1e-2:  # stretched arm: only θ3 + θ5 is determined
+            continue
+        np.testing.assert_allclose(ik.nearest(arm.fk(q), q), q, atol=1e-9)
+
+
+def test_nearest_beats_dense_sampling(arm, ik):
+    rng = np.random.default_rng(11)
+    for _ in range(25):
+        q = rng.uniform(arm.lower, arm.upper)
+        T = arm.fk(q)
+        q_ref = q + rng.normal(scale=0.3, size=7)
+        qn = ik.nearest(T, q_ref)
+        assert np.max(np.abs(arm.fk(qn) - T)) < 1e-10 and arm.within_limits(qn)
+        dense = ik.solve_all(T, per_interval=4000)  # independent: a dense sample of all solutions
+        d_dense = np.linalg.norm(dense - q_ref, axis=1).min()
+        d = np.linalg.norm(qn - q_ref)
+        assert d <= d_dense + 1e-12
+        assert d_dense - d < 1e-5  # the sample comes close to the exact minimum
+
+
+def test_nearest_weights_and_errors(arm, ik):
+    q = np.array([0.2, 0.5, -0.5, 1.0, 1.5, 0.1, 0.1])
+    T = arm.fk(q)
+    ref = q.copy()
+    ref[4:] += 1.0  # only joints 1–4 count: q itself is the nearest
+    np.testing.assert_allclose(ik.nearest(T, ref, weights=[1, 1, 1, 1, 0, 0, 0]), q, atol=1e-8)
+    with pytest.raises(pl.InvalidInput, match="weights"):
+        ik.nearest(T, q, weights=[-1, 1, 1, 1, 1, 1, 1])
+    with pytest.raises(pl.InvalidInput, match="q_ref"):
+        ik.nearest(T, q[:6])
+
+
+def test_elbow_height_route_matches_theta1_route(arm, ik):
+    rng = np.random.default_rng(12)
+    for _ in range(40):
+        T = arm.fk(rng.uniform(arm.lower, arm.upper))
+        zivs = ik.elbow_height_intervals(T)
+        # θ1 route → z_e route: every solution's elbow height is feasible and reproduces it
+        inner = [t for lo, hi in ik.intervals(T) for t in np.linspace(lo, hi, 6)[1:-1]]
+        for q in [q for t in inner for q in ik.solve(T, t)]:
+            if q[3] < 1e-2:
+                continue
+            z_e = dh_fk(arm.dh, q, upto=4)[2, 3]
+            assert any(lo - 1e-12 <= z_e <= hi + 1e-12 for lo, hi in zivs)
+            sols = ik.solve_elbow_height(T, z_e)
+            assert min(np.abs(s - q).max() for s in sols) < 1e-8
+        # z_e route → θ1 route
+        for lo, hi in zivs:
+            for z_e in np.linspace(lo, hi, 7)[1:-1]:
+                for q in ik.solve_elbow_height(T, z_e):
+                    assert np.max(np.abs(arm.fk(q) - T)) < 1e-10
+                    assert min(np.abs(s - q).max() for s in ik.solve(T, q[0])) < 1e-8
+
+
+def test_elbow_height_interval_is_exact(arm, ik):
+    rng = np.random.default_rng(13)
+    ls, lu, lf = ik.lengths
+    for _ in range(50):
+        T = arm.fk(rng.uniform(arm.lower, arm.upper))
+        w = T[:3, 3] - ik.l_h * T[:3, 0]
+        z = np.linspace(-lu, lu, 100001)
+        dz = z - w[2]
+        with np.errstate(invalid="ignore"):
+            r1 = ls + np.sqrt(lu**2 - z**2)
+            r2 = np.sqrt(lf**2 - dz**2)
+        d = np.hypot(w[0], w[1])
+        brute = (np.abs(dz) <= lf) & (np.abs(r1 - r2) <= d) & (d <= r1 + r2)
+        ivs = ik.elbow_height_intervals(T)
+        inside = np.zeros_like(brute)
+        near = np.zeros_like(brute)
+        for lo, hi in ivs:
+            inside |= (z >= lo) & (z <= hi)
+            near |= (np.abs(z - lo) < 1e-9) | (np.abs(z - hi) < 1e-9)
+        assert np.all((inside == brute) | near)
+
+
+def test_soechting_flanders_eq26_numbers():
+    # eq. 26 by hand at r = 50 cm, φ = −30°, χ = 20°
+    q = soechting_flanders(50.0, -30.0, 20.0)
+    np.testing.assert_allclose(
+        q, [-4.0 + 55.0 - 27.0, 39.4 + 27.0 + 31.8, 13.2 + 17.2 - 3.3, -10.0 + 21.6 + 10.5]
+    )
+
+
+def test_humanlike_posture_geometry(arm, ik):
+    rng = np.random.default_rng(14)
+    for _ in range(30):
+        T = arm.fk(rng.uniform(arm.lower, arm.upper))
+        w = T[:3, 3] - ik.l_h * T[:3, 0]
+        p = ik.humanlike_posture(T)
+        np.testing.assert_allclose(p.r_cm, 100 * np.linalg.norm(w))
+        np.testing.assert_allclose(
+            [p.q_e_u, p.q_e_f, p.q_y_u, p.q_y_f], soechting_flanders(p.r_cm, p.phi_deg, p.chi_deg)
+        )
+        # independent geometry from the DH product of the model joints
+        q = np.zeros(7)
+        q[:4] = p.q_model
+        E = dh_fk(arm.dh, q, upto=4)[:3, 3]
+        W = dh_fk(arm.dh, q, upto=6)[:3, 3]
+        f = (W - E) / ik.l_f
+        eu, ef, yu, yf = np.radians([p.q_e_u, p.q_e_f, p.q_y_u, p.q_y_f])
+        # O → elbow has elevation q_e^u from the downward vertical and yaw q_y^u (eq. 28)
+        e_dir = [np.sin(eu) * np.cos(yu), -np.sin(eu) * np.sin(yu), -np.cos(eu)]
+        np.testing.assert_allclose(E / np.linalg.norm(E), e_dir, atol=1e-9)
+        if p.q_model[3] > 1e-3:  # forearm: elevation q_e^f from the upward vertical, yaw q_y^f
+            f_dir = [np.sin(ef) * np.cos(yf), -np.sin(ef) * np.sin(yf), np.cos(ef)]
+            np.testing.assert_allclose(f, f_dir, atol=1e-7)
+        np.testing.assert_allclose(p.wrist_miss, np.linalg.norm(W - w), atol=1e-12)
+
+
+def test_humanlike_is_the_exact_pose_nearest_the_posture(arm, ik):
+    rng = np.random.default_rng(15)
+    for _ in range(15):
+        T = arm.fk(rng.uniform(arm.lower, arm.upper))
+        qh = ik.humanlike(T)
+        assert np.max(np.abs(arm.fk(qh) - T)) < 1e-10 and arm.within_limits(qh)
+        m = ik.humanlike_posture(T).q_model
+        dense = ik.solve_all(T, per_interval=3000)
+        assert np.linalg.norm(qh[:4] - m) <= np.linalg.norm(dense[:, :4] - m, axis=1).min() + 1e-12
+
+
+def test_follow_smooth_path(arm, ik):
+    qa = np.array([0.2, 0.5, -0.5, 1.0, 1.5, 0.1, 0.1])
+    qb = np.array([-0.3, 0.3, -1.0, 1.4, 2.0, -0.2, 0.2])
+    s = np.linspace(0, 1, 80)[:, None]
+    Ts = arm.fk_batch(qa + (qb - qa) * (3 * s**2 - 2 * s**3))
+    for humanlike in (False, True):
+        tr = ik.follow(Ts, humanlike=humanlike, dt=0.02)
+        assert isinstance(tr, pl.Trajectory)
+        np.testing.assert_allclose(tr.t, np.arange(80) * 0.02)
+        assert np.max(np.abs(arm.fk_batch(tr.q) - Ts)) < 1e-10
+        assert np.all(tr.q >= arm.lower) and np.all(tr.q <= arm.upper)
+        steps = np.linalg.norm(np.diff(tr.q, axis=0), axis=1)
+        jumps = {j["index"] for j in tr.info["jumps"]}
+        # the path's own step: the joint-space step of the generating configurations
+        own = np.linalg.norm(qb - qa) * np.max(np.diff(3 * s[:, 0] ** 2 - 2 * s[:, 0] ** 3))
+        free = [k for k in range(len(steps)) if k + 1 not in jumps]
+        assert np.max(steps[free]) < 10 * own
+        sig = tr.extras["sigma"][:, 0]
+        flips = {k + 1 for k in np.flatnonzero(np.diff(sig) != 0)}
+        assert flips <= jumps  # every branch change is reported
+    assert ik.follow(Ts, humanlike=False).info["jumps"] == []
+
+
+def test_follow_from_q0_and_errors(arm, ik):
+    qa = np.array([0.2, 0.5, -0.5, 1.0, 1.5, 0.1, 0.1])
+    Ts = arm.fk_batch(np.repeat(qa[None], 5, axis=0))
+    tr = ik.follow(Ts, q0=qa)
+    np.testing.assert_allclose(tr.q[0], qa, atol=1e-9)
+    far = Ts.copy()
+    far[3, :3, 3] = [2.0, 0.0, 0.0]
+    with pytest.raises(pl.Unreachable) as err:
+        ik.follow(far)
+    assert err.value.index == 3
+    with pytest.raises(pl.InvalidInput, match="dt"):
+        ik.follow(Ts, dt=0.0)
+    with pytest.raises(pl.InvalidInput):
+        ik.follow(Ts[:, :3])
