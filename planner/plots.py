@@ -18,7 +18,8 @@ angles in degrees.
 * :func:`ik_intervals` — the feasible θ1 intervals of a pose and the human-like choice;
 * :func:`follow` — desired and generated wrist coordinates over time (Asfour & Dillmann Fig. 8);
 * :func:`vite_responses` — VITE responses for several gains (Hersch & Billard Fig. 1);
-* :func:`sweep` — a metric against a parameter (Fig. 8).
+* :func:`sweep` — a metric against a parameter (Fig. 8);
+* :func:`rate_limits` — joint velocities and accelerations relative to their limits.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ __all__ = [
     "follow",
     "vite_responses",
     "sweep",
+    "rate_limits",
     "problem_figures",
 ]
 
@@ -404,6 +406,26 @@ def sweep(x, series: dict, *, xlabel: str, ylabel: str, logy: bool = False, titl
     return fig
 
 
+def rate_limits(trajs: dict, v_max, a_max, *, title: str = ""):
+    """max_i |q̇_i| / v_max,i and max_i |q̈_i| / a_max,i over time for each of ``trajs``
+    (limits (n,) or scalars [rad/s, rad/s²]); 1 is the limit (drawn red)."""
+    fig, (a, b) = _subplots(1, 2, figsize=(11, 4))
+    styles = _styles(trajs)
+    for name, traj in trajs.items():
+        a.plot(traj.t, np.max(np.abs(traj.qd) / v_max, axis=1), lw=1.4, label=name, **styles[name])
+        b.plot(traj.t, np.max(np.abs(traj.qdd) / a_max, axis=1), lw=1.4, label=name, **styles[name])
+    for ax, what in ((a, "max |q̇_i| / v_max"), (b, "max |q̈_i| / a_max")):
+        ax.axhline(1.0, color="tab:red", lw=1)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(what)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
 def problem_figures(result, folder) -> list[str]:
     """The standard figures of one :class:`~planner.problems.ProblemResult`, written to
     ``folder`` as ``<problem>_<figure>.png``; returns the paths."""
@@ -449,6 +471,12 @@ def problem_figures(result, folder) -> list[str]:
         ),
         "joints",
     )
+    timed = {n: r.traj for n, r in result.rows.items() if r.kind in ("optimal", "retimed") or n == "retimed"}
+    if p.v_max is not None and timed:
+        put(
+            rate_limits(timed, p.v_max, p.a_max, title=f"{p.name}: joint rates against the retiming limits"),
+            "rates",
+        )
     jla = [r for r in result.rows.values() if r.kind == "vite" and r.traj.info.get("mode") == "hybrid-jla"]
     jla = jla or [r for n, r in result.rows.items() if n == "hybrid-jla"]
     if jla:
