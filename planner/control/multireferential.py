@@ -49,7 +49,7 @@ from planner._checks import as_pose, as_vector
 from planner.control.projection import closed_form_step
 from planner.control.qp import make_qp, qp_problem
 from planner.control.vite import check_gains
-from planner.control.weights import MODES, jla_ratio
+from planner.control.weights import MODES
 from planner.errors import InvalidInput
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
@@ -326,6 +326,9 @@ class MultiReferential:
             elif r_fixed is not None:
                 wth_qp = 1.0 / r_fixed
         zeros_n = np.zeros(n)
+        # eq. 12 as ½γ − ½γ cos(2π (θ − θ_min)/(θ_max − θ_min)) (θ stays within the limits)
+        half_gamma, phase = 0.5 * self.gamma, 2.0 * np.pi / (upper - lower)
+        stop2, rot2, rest = self.stop_tol**2, self.rot_tol**2, self.rest_tol * dt
 
         Q = np.empty((steps + 1, n))
         V = np.zeros((steps + 1, n))  # per-step velocity state θ̇
@@ -334,52 +337,53 @@ class MultiReferential:
         theta, thetadot = q0.copy(), np.zeros(n)
         theta_T = self.target_configuration(target, theta)
         theta_targets = [theta_T.tolist()]
-        xdot = np.zeros(m)
-        p_prev = R_prev = None
+        xdot_p, xdot_r = np.zeros(3), np.zeros(3)  # per-step hand velocity (position, rotation)
+        p_prev = R_prev = R = err_r = ratio = None
         xdot_known = True  # sample 0 is at rest
         hits, hit_joints, qp_excess = 0, np.zeros(n, dtype=bool), 0.0
         converged_step = None
-        ratio = np.empty(n)
-        e = np.empty(m)
         k = 0
         while True:
             Jfull = pin.computeFrameJacobian(model, data, theta, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
             M = data.oMf[fid]
-            p = M.translation.copy()
-            X[k] = p
+            X[k] = M.translation
+            p = X[k]
             Q[k] = theta
             V[k] = thetadot
-            R = M.rotation.copy() if pose else None
+            if pose:
+                R = M.rotation.copy()
             if not xdot_known:
-                xdot[:3] = p - p_prev
+                xdot_p = p - p_prev
                 if pose:
-                    xdot[3:] = pin.log3(R @ R_prev.T)
+                    xdot_r = pin.log3(R @ R_prev.T)
             xdot_known = False
             if k in switches:
                 target = switches[k]
                 theta_T = self.target_configuration(target, theta)
                 theta_targets.append(theta_T.tolist())
             err_p = target.p - p
-            err_r = pin.log3(target.R @ R.T) if pose else None
+            if pose:
+                err_r = pin.log3(target.R @ R.T)
             if jla:
-                jla_ratio(theta, lower, upper, self.gamma, out=ratio)
+                ratio = half_gamma - half_gamma * np.cos(phase * (theta - lower))
                 ratios[k] = ratio
-            if converged_step is None and k >= last_event:
-                if (
-                    np.sqrt(err_p @ err_p) <= self.stop_tol
-                    and (not pose or np.sqrt(err_r @ err_r) <= self.rot_tol)
-                    and np.max(np.abs(thetadot)) <= self.rest_tol * dt
-                ):
-                    converged_step = k
-                    if stop:
-                        break
+            if (
+                converged_step is None
+                and k >= last_event
+                and err_p @ err_p <= stop2
+                and (not pose or err_r @ err_r <= rot2)
+                and np.abs(thetadot).max() <= rest
+            ):
+                converged_step = k
+                if stop:
+                    break
             if k == steps:
                 break
 
             # hand VITE (eqs 8–9): e = x^d_{t+1} − x_t = ẋ^d_{t+1}
-            e[:3] = xdot[:3] + alpha * (beta * err_p - xdot[:3])
+            e = xdot_p + alpha * (beta * err_p - xdot_p)
             if pose:
-                e[3:] = xdot[3:] + alpha * (beta * err_r - xdot[3:])
+                e = np.concatenate([e, xdot_r + alpha * (beta * err_r - xdot_r)])
             # joint VITE (eqs 6–7): d = θ^d_{t+1} − θ_t = θ̇^d_{t+1}
             d = thetadot + alpha * (beta * (theta_T - theta) - thetadot)
             J = Jfull[:m]
@@ -390,41 +394,40 @@ class MultiReferential:
                 elif mode == "cartesian":
                     step = closed_form_step(J, e, zeros_n, r_fixed, wx_inv)
                 else:
-                    r = ratio / self.w_x if jla else r_fixed
-                    step = closed_form_step(J, e, d, r, wx_inv)
-                new = theta + step
+                    step = closed_form_step(J, e, d, ratio * (1.0 / self.w_x) if jla else r_fixed, wx_inv)
             else:
                 if jla:
                     wth_qp = self.w_x / np.maximum(ratio, _JLA_FLOOR * self.gamma)
-                dd = zeros_n if mode == "cartesian" else d
-                P, c = qp_problem(J, e, dd, wth_qp, wx_qp, out_P=P_buf, out_c=c_buf)
+                P, c = qp_problem(
+                    J, e, zeros_n if mode == "cartesian" else d, wth_qp, wx_qp, out_P=P_buf, out_c=c_buf
+                )
                 lb, ub = lower - theta, upper - theta
                 if vstep is not None:
                     np.maximum(lb, -vstep, out=lb)
                     np.minimum(ub, vstep, out=ub)
                 step = qp.solve(P, c, lb, ub)
-                new = theta + step
-                excess = max(float(np.max(new - upper)), float(np.max(lower - new)), 0.0)
-                qp_excess = max(qp_excess, excess)
-            clipped = np.clip(new, lower, upper)
-            over = np.abs(clipped - new) > _HIT_TOL
-            if over.any():
-                hits += 1
-                hit_joints |= over
+            new = theta + step
+            clipped = np.minimum(np.maximum(new, lower), upper)
+            over = np.abs(clipped - new)  # how far the step crossed a limit [rad]
+            worst = over.max()
+            if worst > 0.0:
+                if qp is not None:
+                    qp_excess = max(qp_excess, float(worst))
+                if worst > _HIT_TOL:
+                    hits += 1
+                    hit_joints |= over > _HIT_TOL
             thetadot = clipped - theta
             theta = clipped
             k += 1
+            p_prev, R_prev = p, R
             if k in kicks:
                 # the arm is displaced; the velocity state (θ̇, ẋ) is the controller's own
-                p_prev, R_prev = p, R
                 Mpre = arm._fk(theta)
-                xdot[:3] = Mpre[:3, 3] - p_prev
+                xdot_p = Mpre[:3, 3] - p_prev
                 if pose:
-                    xdot[3:] = pin.log3(Mpre[:3, :3] @ R_prev.T)
+                    xdot_r = pin.log3(Mpre[:3, :3] @ R_prev.T)
                 xdot_known = True
                 theta = np.clip(theta + kicks[k], lower, upper)
-            else:
-                p_prev, R_prev = p, R
 
         N = k + 1
         t = np.arange(N) * dt
