@@ -471,6 +471,15 @@ def problem_figures(result, folder) -> list[str]:
         ),
         "joints",
     )
+    human = next((r for r in result.rows.values() if r.kind == "humanlike"), None)
+    if human is not None:
+        from planner.ik import ArmarIK
+
+        ik, T = ArmarIK(p.arm), p.final_target
+        q_h = human.traj.q[-1]
+        posture = np.concatenate([ik.humanlike_posture(T).q_model, q_h[4:]])
+        title = f"{p.name}: feasible θ1 of the target pose and the human-like choice"
+        put(ik_intervals(ik, T, chosen=q_h, posture=posture, title=title), "ik_intervals")
     timed = {n: r.traj for n, r in result.rows.items() if r.kind in ("optimal", "retimed") or n == "retimed"}
     if p.v_max is not None and timed:
         put(

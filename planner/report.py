@@ -2,7 +2,8 @@
 
 Columns (see :mod:`planner.problems.runner` for the definitions): converged, time to
 converge [s], straightness [–], hand squared jerk [m²/s⁵], normalized jerk [–], limit
-margin [deg] (< 0: violated), optimality gap J/J* − 1 [–].
+margin [deg] (< 0: violated), limit hits (steps saturated at a limit by the closed-form
+projection), optimality gap J/J* − 1 [–].
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ COLUMNS = [
     ("jerk", "hand jerk [m²/s⁵]", ".3g"),
     ("normalized_jerk", "normalized jerk", ".3g"),
     ("limit_margin_deg", "limit margin [deg]", ".2f"),
+    ("limit_hits", "limit hits", "d"),
     ("gap", "optimality gap", ".3f"),
 ]
 
