@@ -20,7 +20,11 @@ problem is solved in two phases, each step a small dense bounded QP (qpsolvers):
 2. **nearest** — sequential quadratic programming on eq. 5 from that solution: each
    step is the linearized problem
 
-       min_δ ½‖q + δ − q0‖²   s.t.   J δ = e,   lower − q ≤ δ ≤ upper − q,   ‖δ‖∞ ≤ Δ,
+       min_δ ½ δᵀ H δ + (q − q0)ᵀ δ   s.t.   J δ = e,   lower − q ≤ δ ≤ upper − q,   ‖δ‖∞ ≤ Δ,
+
+   with H the Hessian of the Lagrangian, I − ∂(Jᵀλ)/∂q (finite differences of J, made
+   positive definite), so that the iteration converges fast despite the curvature of
+   the solution manifold,
 
    followed by minimum-norm restoration steps back onto K(q) = target; a step is kept
    when it brings q nearer to q0, else the trust radius Δ shrinks. It stops at a KKT
@@ -50,6 +54,7 @@ _SOLVER_PREFERENCE = ("daqp", "quadprog", "proxqp", "osqp")
 # daqp's default primal tolerance (1e-6) lets a step leave an active bound by ~1e-7,
 # which the clip then undoes: the iteration stalls at ‖e‖ ~ 1e-8.
 _SOLVER_OPTIONS = {"daqp": {"primal_tol": 1e-12}}
+_TIGHT = 1e-14  # m / rad: restoration target inside the nearest phase
 _MAX_STEP = 0.2  # rad per phase-1 step: stay on the branch of solutions nearest to the start
 
 
@@ -135,18 +140,53 @@ def _restore(prob: _Problem, q: np.ndarray, *, tol: float, steps: int = 8) -> tu
     return q, err
 
 
+def _lagrangian_hessian(prob: _Problem, q: np.ndarray, J: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """∇²L = I − ∂(Jᵀλ)/∂q of L = ½‖q − q0‖² − λᵀ(K(q) − target), positive definite.
+
+    λ is the least-squares multiplier of the joints off their limits, (q − q0)_F = J_Fᵀ λ;
+    the derivative is by central differences of the Jacobian (step 1e-6 rad); a term ρ JᵀJ
+    (zero on the tangent space) and an eigenvalue floor of 0.05 make it positive definite.
+    """
+    lower, upper = prob.arm.lower, prob.arm.upper
+    n = q.shape[0]
+    free = (q > lower + 1e-12) & (q < upper - 1e-12)
+    H = np.eye(n)
+    if not free.any():
+        return H
+    lam = np.linalg.lstsq(J[:, free].T, g[free], rcond=None)[0]
+    m = J.shape[0]
+    h = 1e-6
+    for j in range(n):
+        dq = np.zeros(n)
+        dq[j] = h
+        Jp = prob.arm._jacobian(q + dq)[:m]
+        Jm = prob.arm._jacobian(q - dq)[:m]
+        H[:, j] -= (Jp - Jm).T @ lam / (2 * h)
+    H = 0.5 * (H + H.T)
+    # ρ JᵀJ leaves the Hessian on the tangent space (J δ = 0) unchanged and makes the
+    # rest positive definite, so that the eigenvalue floor does not distort the tangent part
+    sv = np.linalg.svd(J, compute_uv=False)
+    rho = min((1.0 + np.abs(np.linalg.eigvalsh(H)).max()) / max(sv[-1] ** 2, 1e-6), 1e6)
+    H = H + rho * (J.T @ J)
+    vals, vecs = np.linalg.eigh(H)
+    return (vecs * np.maximum(vals, 0.05)) @ vecs.T
+
+
 def _nearest(prob: _Problem, q: np.ndarray, q0: np.ndarray, *, tol: float, max_iter: int) -> np.ndarray:
     """Phase 2: SQP on eq. 5 from a solution q (‖e(q)‖ ≤ tol); returns a KKT point."""
     lower, upper = prob.arm.lower, prob.arm.upper
-    n = q.shape[0]
+    # restore tightly: a residual of 1e-11 moves the distance more than the last SQP steps do
+    tight = min(tol, _TIGHT)
+    q_r, err_r = _restore(prob, q, tol=tight)
+    if err_r <= tol:
+        q = q_r
     radius = 0.5
     dist = float(np.linalg.norm(q - q0))
-    eye = np.eye(n)
     for _ in range(max_iter):
         e, J = prob.error_jacobian(q)
         lb = np.maximum(lower - q, -radius)
         ub = np.minimum(upper - q, radius)
-        dq = prob.qp(eye, q - q0, A=J, b=e, lb=lb, ub=ub)
+        dq = prob.qp(_lagrangian_hessian(prob, q, J, q - q0), q - q0, A=J, b=e, lb=lb, ub=ub)
         if dq is None:
             radius *= 0.25
             if radius < 1e-12:
@@ -154,7 +194,7 @@ def _nearest(prob: _Problem, q: np.ndarray, q0: np.ndarray, *, tol: float, max_i
             continue
         if float(np.max(np.abs(dq))) < 1e-13:
             break
-        q_new, err_new = _restore(prob, np.clip(q + dq, lower, upper), tol=tol)
+        q_new, err_new = _restore(prob, np.clip(q + dq, lower, upper), tol=tight)
         dist_new = float(np.linalg.norm(q_new - q0))
         if err_new <= tol and dist_new < dist:
             q, dist = q_new, dist_new
