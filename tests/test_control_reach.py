@@ -410,3 +410,11 @@ def test_bad_start_raises(q0, match, hoap):
 def test_bad_events_raise(kwargs, match, hoap):
     with pytest.raises(pl.InvalidInput, match=match):
         MultiReferential(hoap, "hybrid").reach(HOAP_CENTRE, hoap.position(HOAP_CENTRE) + 0.01, **kwargs)
+
+
+def test_step_timing_is_recorded_on_request(hoap):
+    target = _central_targets(hoap, HOAP_CENTRE, 1, seed=2)[0]
+    traj = MultiReferential(hoap, "hybrid").reach(HOAP_CENTRE, target, steps=50, stop=False, timing=True)
+    times = traj.extras["step_time"]
+    assert times.shape == (51, 1) and times[0, 0] == 0.0 and np.all(times[1:] > 0.0)
+    assert "step_time" not in MultiReferential(hoap, "hybrid").reach(HOAP_CENTRE, target, steps=5).extras

@@ -42,6 +42,8 @@ max_i |q̇_i| ≤ ``rest_tol`` [rad/s]. ``info["converged"]`` and
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pinocchio as pin
 
@@ -58,7 +60,9 @@ __all__ = ["MultiReferential", "PROJECTIONS"]
 
 PROJECTIONS = ("closed-form", "qp")
 _HIT_TOL = 1e-9  # rad: a saturation larger than this is a limit hit
-_JLA_FLOOR = 1e-6  # QP only: eq. 12's ratio floored at 1e-6·γ so that W^θ = w_x/ratio stays finite
+# QP only: eq. 12's ratio floored at 1e-4·γ so that W^θ = w_x/ratio stays finite (reached
+# within ~0.3 % of the range from a limit); at 1e-6·γ OSQP stalls on the conditioning.
+_JLA_FLOOR = 1e-4
 
 
 def _positive(name: str, value, *, allow_none: bool = False):
@@ -218,7 +222,17 @@ class MultiReferential:
         return w
 
     # -- the rollout -------------------------------------------------------------------
-    def reach(self, q0, target, *, steps: int = 600, switches=None, perturbations=None, stop: bool = True):
+    def reach(
+        self,
+        q0,
+        target,
+        *,
+        steps: int = 600,
+        switches=None,
+        perturbations=None,
+        stop: bool = True,
+        timing: bool = False,
+    ):
         """Roll the controller out from q0 at rest towards ``target``.
 
         Parameters
@@ -236,6 +250,10 @@ class MultiReferential:
             Joint displacements applied at those samples.
         stop : bool
             End at convergence (the stop rule in the module docstring).
+        timing : bool
+            Record the wall time of each control step (FK, Jacobian, VITEs, projection)
+            in ``extras["step_time"]`` [s] (sample k: the step that produced it; 0 at
+            sample 0).
 
         Returns
         -------
@@ -243,7 +261,8 @@ class MultiReferential:
             t (N,), q, qd, qdd (N, n), x (N, 3); ``extras["jla_ratio"]`` (N, n): eq. 12's
             w^x/w^θ_i at each sample (``hybrid-jla``); ``info``: mode, projection, solver,
             gains, converged / converged_step / converged_time, final_error, limit_hits
-            (steps with a saturated joint), limit_hit_joints, max_qp_excess, theta_targets,
+            (steps with a saturated joint), limit_hit_joints, max_qp_excess,
+            qp_inaccurate_steps (OSQP "solved inaccurate" steps), theta_targets,
             switches, perturbations.
 
         Raises
@@ -266,7 +285,7 @@ class MultiReferential:
         steps = int(steps)
         first = _Target(target, "target")
         events = self._events(first, steps, switches, perturbations)
-        return self._rollout(q0, first, steps, events, stop)
+        return self._rollout(q0, first, steps, events, stop, bool(timing))
 
     def _events(self, first: _Target, steps: int, switches, perturbations):
         """Validated events: ({step: _Target}, {step: Δq (n,)})."""
@@ -298,7 +317,7 @@ class MultiReferential:
                 table[last] = tgt
         return out
 
-    def _rollout(self, q0: np.ndarray, target: _Target, steps: int, events, stop: bool) -> Trajectory:
+    def _rollout(self, q0: np.ndarray, target: _Target, steps: int, events, stop: bool, timing: bool):
         switches, kicks = events
         arm, mode, alpha, beta, dt = self.arm, self.mode, self.alpha, self.beta, self.dt
         n, pose = arm.n, target.pose
@@ -342,8 +361,12 @@ class MultiReferential:
         xdot_known = True  # sample 0 is at rest
         hits, hit_joints, qp_excess = 0, np.zeros(n, dtype=bool), 0.0
         converged_step = None
+        times = np.zeros(steps + 1) if timing else None
+        clock = time.perf_counter
         k = 0
         while True:
+            if timing:
+                tick = clock()
             Jfull = pin.computeFrameJacobian(model, data, theta, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
             M = data.oMf[fid]
             X[k] = M.translation
@@ -419,6 +442,8 @@ class MultiReferential:
             thetadot = clipped - theta
             theta = clipped
             k += 1
+            if timing:
+                times[k] = clock() - tick
             p_prev, R_prev = p, R
             if k in kicks:
                 # the arm is displaced; the velocity state (θ̇, ẋ) is the controller's own
@@ -462,9 +487,14 @@ class MultiReferential:
             "limit_hits": hits,
             "limit_hit_joints": [arm.joint_names[i] for i in np.flatnonzero(hit_joints)],
             "max_qp_excess": qp_excess,
+            "qp_inaccurate_steps": getattr(qp, "inaccurate", 0),
             "theta_targets": theta_targets,
             "switches": [[int(s), switches[s].tolist()] for s in sorted(switches)],
             "perturbations": [[int(s), kicks[s].tolist()] for s in sorted(kicks)],
         }
-        extras = {"jla_ratio": ratios[:N]} if jla else None
+        extras = {}
+        if jla:
+            extras["jla_ratio"] = ratios[:N]
+        if timing:
+            extras["step_time"] = times[:N]
         return Trajectory(t, Q[:N], qd=qd, qdd=qdd, x=X[:N], info=info, extras=extras)

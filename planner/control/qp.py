@@ -17,7 +17,7 @@ Two ways to solve it:
   step), :class:`DAQPQP` and :class:`QuadprogQP` (dense active-set solvers called
   natively, DAQP warm-started from the previous active set).
 
-OSQP runs with eps_abs = eps_rel = 1e-12 on the problem in unit scale (step and cost
+OSQP runs with eps_abs = eps_rel = 1e-11 on the problem in unit scale (step and cost
 O(1), see :func:`_unit_scaled`; OSQP's eps_abs is absolute) and with solution
 polishing, so that active bounds hold to 1e-9 rad and the step stays right near
 convergence, where c is tiny.
@@ -32,13 +32,16 @@ from planner.errors import InvalidInput, SolverError
 __all__ = ["qp_problem", "make_qp", "QpsolversQP", "OSQPQP", "DAQPQP", "QuadprogQP", "FAST_SOLVERS"]
 
 OSQP_SETTINGS = {
-    # in unit scale (_unit_scaled): relative to the step; 1e-10 leaves flat directions of the
-    # cost (cartesian mode, curvature λ² ≪ JᵀJ) resolved only to ~1e-6 rad over a reach
-    "eps_abs": 1e-12,
-    "eps_rel": 1e-12,
+    # in unit scale (_unit_scaled), i.e. relative to the step. Flat directions of the cost
+    # (cartesian mode: curvature λ² ≪ JᵀJ) are resolved to ~1e-5 rad over a reach at 1e-10,
+    # ~1e-6 at 1e-11 (~1e-8 away from singularities); at 1e-12 near-singular steps run
+    # into max_iter.
+    "eps_abs": 1e-11,
+    "eps_rel": 1e-11,
     "polishing": True,
-    "max_iter": 20000,
-    "check_termination": 5,  # test convergence every 5 ADMM iterations (default 25): ~18 instead of ~32
+    "max_iter": 4000,
+    "check_termination": 5,  # test convergence every 5 ADMM iterations (default 25)
+    "rho": 0.1,  # OSQP's default, restored on a cold retry
     "verbose": False,
 }
 _QPSOLVERS_SETTINGS = {
@@ -113,7 +116,9 @@ class OSQPQP:
     when a bound is within 1e-8 of being active: OSQP 1.x prints "Polishing not
     needed" to stdout at every polished solve with an empty active set, whatever
     ``verbose`` (osqp/osqp#785), and without an active bound the ADMM solution at
-    eps 1e-12 needs no polishing.
+    eps 1e-11 needs no polishing. A step OSQP reports as "solved inaccurate" (its
+    relaxed-tolerance verdict at max_iter) is accepted and counted in ``inaccurate``;
+    any other status raises SolverError.
     """
 
     name = "osqp"
@@ -124,6 +129,8 @@ class OSQPQP:
         import scipy.sparse as sp
 
         self._solved = osqp.SolverStatus.OSQP_SOLVED
+        self._inaccurate = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
+        self.inaccurate = 0
         rows, cols = np.tril_indices(n)  # (col, row) pairs of the upper triangle, column-major
         self._iu = (cols, rows)
         pattern = sp.csc_matrix(np.triu(np.ones((n, n)) + np.eye(n)))
@@ -133,7 +140,20 @@ class OSQPQP:
             pattern, np.zeros(n), sp.identity(n, format="csc"), -np.ones(n), np.ones(n), **settings
         )
         self._ext = self._solver._solver
+        self._polish = {flag: self._settings(polishing=flag) for flag in (0, 1)}
         self._q, self._l, self._u = np.empty(n), np.empty(n), np.empty(n)
+
+    def _settings(self, **changes):
+        """A copy of the workspace's settings with ``changes`` (for the extension's
+        ``update_settings``, which takes a settings object)."""
+        current = self._solver.settings
+        out = type(current)()
+        for key in dir(current):
+            if not key.startswith("_"):
+                setattr(out, key, getattr(current, key))
+        for key, value in changes.items():
+            setattr(out, key, value)
+        return out
 
     def solve(self, P, c, lb, ub) -> np.ndarray:
         pmax = float(P.diagonal().max())
@@ -149,26 +169,36 @@ class OSQPQP:
         ext.update_data_vec(q=q, l=lo, u=hi)
         ext.update_data_mat(P_x=P[self._iu] * (1.0 / pmax), P_i=None, A_x=None, A_i=None)
         ext.solve()
+        if ext.info.status_val not in (self._solved, self._inaccurate):
+            # the warm start (iterate and adapted ρ of the previous step) can stall ADMM
+            # when bounds switch on a nearly flat cost: retry once from a cold start
+            ext.warm_start(np.zeros_like(q), np.zeros_like(q))
+            ext.update_rho(OSQP_SETTINGS["rho"])
+            ext.solve()
         self._check()
         y = ext.solution.x
         if (y - lo).min() <= self._ACTIVE or (hi - y).min() <= self._ACTIVE:
-            self._solver.update_settings(polishing=True)
+            ext.update_settings(self._polish[1])
             ext.solve()
-            self._solver.update_settings(polishing=False)
+            ext.update_settings(self._polish[0])
             self._check()
             y = ext.solution.x
         return y * s
 
     def _check(self) -> None:
         info = self._ext.info
-        if info.status_val != self._solved:
+        if info.status_val == self._inaccurate:
+            self.inaccurate += 1
+        elif info.status_val != self._solved:
             raise SolverError(
                 f"OSQP did not solve the projection QP: {info.status}", status=info.status, solver="osqp"
             )
 
 
 class DAQPQP:
-    """DAQP called natively with simple bounds, warm-started from the last active set."""
+    """DAQP called natively with simple bounds, warm-started from the last active set;
+    primal and dual tolerances 1e-12 (DAQP's default primal tolerance, 1e-6, lets a
+    bound be exceeded by ~1e-7)."""
 
     name = "daqp"
 
@@ -180,7 +210,7 @@ class DAQPQP:
         self._sense = np.zeros(n, dtype=np.int32)
 
     def solve(self, P, c, lb, ub) -> np.ndarray:
-        x, _, flag, info = self._daqp.solve(P, c, self._A, ub, lb, self._sense)
+        x, _, flag, info = self._daqp.solve(P, c, self._A, ub, lb, self._sense, **_QPSOLVERS_SETTINGS["daqp"])
         if flag < 1:
             raise SolverError(
                 f"DAQP did not solve the projection QP (exitflag {flag})", status=str(flag), solver="daqp"
