@@ -123,10 +123,13 @@ def test_stop_rule(hoap):
 def test_fig5_central_reaches_converge_and_hybrid_is_quasi_straight(arm_name, hoap, armar):
     """Every mode converges (1 mm, at rest) within 600 steps, without touching a limit.
 
-    Straightness (path length / distance, overshoot included) measured here: hybrid
-    1.002–1.018, joint 1.005–1.025; cartesian ~1.003–1.022 — it is not exactly 1: eq. 9
-    feeds back the actual ẋ_t = x_t − x_{t−1}, which carries the second-order error of
-    the linearized projection, and VITE's underdamped attractor overshoots by ~1 %."""
+    Measured on these targets (HOAP-2 and ARMAR together): straightness (path length /
+    distance, overshoot included) hybrid 1.002–1.018, joint 1.005–1.025, cartesian
+    1.005–1.020; largest distance from the chord / its length: hybrid 2.4–5.6 %, joint
+    4.4–8.5 %, cartesian 1.6–3.3 %. Cartesian is not exactly straight: eq. 9 feeds back
+    the actual ẋ_t = x_t − x_{t−1}, which carries the second-order error of the
+    linearized projection (the drift does not shrink with smaller α, β), and VITE's
+    underdamped attractor overshoots by ~1 %."""
     arm, qc = (hoap, HOAP_CENTRE) if arm_name == "hoap2" else (armar, ARMAR_CENTRE)
     for target in _central_targets(arm, qc, 3, seed=3):
         s = {}
@@ -135,9 +138,9 @@ def test_fig5_central_reaches_converge_and_hybrid_is_quasi_straight(arm_name, ho
             assert traj.info["converged"], (mode, traj.info["final_error"])
             assert np.linalg.norm(traj.x[-1] - target) <= 1e-3
             assert traj.info["limit_hits"] == 0 and metrics.limit_margin(traj, arm) > 0
-            s[mode] = metrics.straightness(traj)
-        assert s["hybrid"] < 1.03 and s["hybrid-jla"] < 1.03
-        assert s["hybrid"] < s["joint"]
+            s[mode] = metrics.straightness(traj), metrics.path_deviation(traj)
+        assert s["hybrid"][0] < 1.03 and s["hybrid-jla"][0] < 1.03
+        assert s["hybrid"][0] < s["joint"][0] and s["hybrid"][1] < s["joint"][1]
 
 
 # -- Figs 6–8: near the joint limits --------------------------------------------------
@@ -174,10 +177,11 @@ def test_fig8_jla_is_the_smoothest_limit_avoiding_controller(neck):
 
 def test_fig8_weight_sweep_jla_vs_plain_hybrid(hoap):
     """Fig. 8 sweeps the cartesian influence (γ = w^x/w^θ). Where plain hybrid hits the
-    elbow limit (γ ≥ γ0) hybrid-jla is several times smoother. Where the cartesian
-    influence is low enough that plain hybrid hits no limit (0.3 γ0), the paper's claim
-    does NOT hold: hybrid-jla's hand jerk is ~6 % larger (its weights drift towards
-    joint control near the limits, which lengthens the hand path)."""
+    elbow limit (γ0, 3 γ0) hybrid-jla is smoother: hand squared jerk 4.9× and 2.8×
+    smaller. Where the cartesian influence is low enough that plain hybrid hits no limit
+    (0.3 γ0), the paper's claim ("smallest G for any weight ratio") does NOT hold:
+    hybrid-jla's squared jerk is 6 % larger, the paper's literal G 11 % larger (its
+    weights drift towards joint control near the limits, which lengthens the path)."""
     g0 = MultiReferential(hoap).gamma
 
     def run(mode, factor):
