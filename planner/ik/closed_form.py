@@ -36,7 +36,7 @@ import math
 
 import numpy as np
 
-__all__ = ["LIMIT_TOL", "solve_scalar", "solve_arrays", "wrist_center"]
+__all__ = ["LIMIT_TOL", "solve_scalar", "branch_scalar", "scanned_margin", "solve_arrays", "wrist_center"]
 
 LIMIT_TOL = 1e-10  # rad: a joint this close outside its limit counts as within (and is clipped)
 _EPS = 1e-12  # slack on |cos| ≤ 1 before a pose counts as out of reach at this θ1
@@ -120,6 +120,69 @@ def solve_scalar(lengths, lower, upper, w, R, th1: float) -> list[list[float]]:
         q = [th1, th2, th3, th4, th5, th6, th7]
         out.append([min(max(v, lo), hi) for v, lo, hi in zip(q, lower, upper, strict=True)])
     return out
+
+
+def branch_scalar(lengths, lower, w, R, th1: float, s: int) -> list[float] | None:
+    """Branch s (0: σ = +1, 1: σ = −1) at θ1, limits not applied: 7 angles, or None where
+    the branch does not exist. θ2, θ3, θ5 are wrapped as in :func:`solve_scalar` (same
+    arguments), so the values are continuous in θ1 wherever they are within the limits.
+    """
+    ls, lu, lf = lengths
+    c1, s1 = math.cos(th1), math.sin(th1)
+    wx, wy, wz = w
+    vx, vy = wx - ls * c1, wy - ls * s1
+    d2 = vx * vx + vy * vy + wz * wz
+    c4 = (d2 - lu * lu - lf * lf) / (2.0 * lu * lf)
+    a_ = c1 * wx + s1 * wy - ls
+    b_ = -wz
+    rr = math.hypot(a_, b_)
+    k = (d2 + lu * lu - lf * lf) / (2.0 * lu)
+    if rr == 0.0 or abs(k) > rr * (1.0 + _EPS) or c4 > 1.0 + _EPS:
+        return None
+    c4 = max(-1.0, min(1.0, c4))
+    th4 = math.acos(c4)
+    s4 = math.sqrt(max(0.0, 1.0 - c4 * c4))
+    gamma = math.atan2(b_, a_)
+    delta = math.acos(max(-1.0, min(1.0, k / rr)))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    th2 = _wrap(gamma + delta if s == 0 else gamma - delta, lower[1])
+    c2, s2 = math.cos(th2), math.sin(th2)
+    # upper arm u = z2, elbow E = S + l_u u, forearm direction f = (w − E) / l_f
+    ux, uy, uz = c1 * c2, s1 * c2, -s2
+    fx, fy, fz = (vx - lu * ux) / lf, (vy - lu * uy) / lf, (wz - lu * uz) / lf
+    x2x, x2y, x2z = s2 * c1, s2 * s1, c2
+    th3 = _wrap(math.atan2(fx * x2x + fy * x2y + fz * x2z, -(fx * s1 - fy * c1)), lower[2])
+    c3, s3 = math.cos(th3), math.sin(th3)
+    # frame 3 axes X3 = −s3 x2 + c3 y2, Y3 = z2, Z3 = c3 x2 + s3 y2 (y2 = (s1, −c1, 0))
+    X3x, X3y, X3z = -s3 * x2x + c3 * s1, -s3 * x2y - c3 * c1, -s3 * x2z
+    Z3x, Z3y, Z3z = c3 * x2x + s3 * s1, c3 * x2y - s3 * c1, c3 * x2z
+    # frame 4 axes X4 = c4 X3 + s4 u, Y4 = −Z3, Z4 = −s4 X3 + c4 u
+    X4x, X4y, X4z = c4 * X3x + s4 * ux, c4 * X3y + s4 * uy, c4 * X3z + s4 * uz
+    Z4x, Z4y, Z4z = -s4 * X3x + c4 * ux, -s4 * X3y + c4 * uy, -s4 * X3z + c4 * uz
+    # M = R04ᵀ R: row i = axis i of frame 4 · the columns of R
+    nx = X4x * r00 + X4y * r10 + X4z * r20
+    ox = X4x * r01 + X4y * r11 + X4z * r21
+    ax = X4x * r02 + X4y * r12 + X4z * r22
+    ny = -(Z3x * r00 + Z3y * r10 + Z3z * r20)
+    oy = -(Z3x * r01 + Z3y * r11 + Z3z * r21)
+    ay = -(Z3x * r02 + Z3y * r12 + Z3z * r22)
+    oz = Z4x * r01 + Z4y * r11 + Z4z * r21
+    th5 = math.atan2(-oy, -ox)
+    c5, s5 = math.cos(th5), math.sin(th5)
+    th5 = _wrap(th5, lower[4])
+    th6 = math.atan2(-oz, -c5 * ox - s5 * oy)
+    th7 = math.atan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay)
+    return [th1, th2, th3, th4, th5, th6, th7]
+
+
+def scanned_margin(q, lower, upper) -> float:
+    """Smallest signed circular distance (rad) of θ3, θ5, θ6, θ7 to their ranges (scalar)."""
+    m = math.inf
+    for j in _SCANNED:
+        lo, hi = lower[j], upper[j]
+        x = lo + (q[j] - lo) % _TWO_PI
+        m = min(m, min(x - lo, hi - x) if x <= hi else -min(x - hi, lo + _TWO_PI - x))
+    return m
 
 
 def _wrap(x: float, lo: float) -> float:

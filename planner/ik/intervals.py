@@ -22,15 +22,16 @@ Each root c ∈ [−1, 1] gives two breakpoints θ1 = ψ ± acos c. The limits o
 and θ7 have no such closed form. So: the closed-form breakpoints and a uniform grid of
 step ≤ π/``n_scan`` (at least 3 points between consecutive breakpoints) are evaluated
 at once by :func:`planner.ik.closed_form.solve_arrays`, for both branches σ = ±1; every
-change of feasibility between neighbouring points is then refined by vectorized
-multi-section (33 sub-intervals per round, i.e. bisection 5 bits at a time) until the
-bracket is below 1e-13 rad. Interval ends at the closed-form events are exact (the
-grid contains them); the others are exact to ~1e-13 rad. A feasible window narrower
-than the grid step (≈ 2.6 mrad by default) that does not contain a closed-form
-breakpoint is searched for with the margins of θ3, θ5, θ6, θ7 (signed distances to the
-ranges, continuous in θ1): in cells whose two ends violate different joints, and around
-grid maxima of a violated margin that could reach 0 within a cell, the largest
-smallest-margin is located by the same multi-section (see ``_hidden_windows``).
+change of feasibility between neighbouring points is then refined until the bracket is
+below 1e-13 rad: by regula falsi (Illinois) on the smallest signed limit margin of θ3,
+θ5, θ6, θ7, which is continuous in θ1, or by bisection next to a closed-form event.
+Interval ends at the closed-form events are exact (the grid contains them); the
+others are exact to ~1e-13 rad. A feasible window narrower than the grid step
+(≈ 2.6 mrad by default) that does not contain a closed-form
+breakpoint, and likewise an infeasible dip between two feasible grid points, is searched
+for with the margins of θ3, θ5, θ6, θ7 (signed distances to the ranges, continuous in
+θ1): around grid extrema of a margin that could cross 0 within a cell, and in cells
+whose two ends violate different joints (see ``_hidden_windows``).
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.ik.closed_form import solve_arrays
+from planner.ik.closed_form import LIMIT_TOL, branch_scalar, scanned_margin, solve_arrays
 
 __all__ = ["Scan", "scan_theta1", "closed_form_breakpoints", "merge_intervals"]
 
@@ -48,6 +49,8 @@ N_SCAN = 1200  # grid points over the full θ1 range (π rad for Table I)
 _SECTIONS = 33
 _CLOSED = [0, 1, 3]  # θ1, θ2, θ4: the limits with closed-form events
 _BRACKET_TOL = 1e-13
+_END_SLACK = 1e-13  # rad of margin kept at a refined interval end
+_MAX_ITER = 200  # regula falsi / bisection steps per interval end (≈ 10–45 are used)
 _MAX_ROUNDS = 16  # 33¹⁶ ≫ π / 1e-13: never reached unless the bracket stops shrinking
 
 
@@ -140,49 +143,71 @@ def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN) -> Scan:
 
 
 def _hidden_windows(lengths, lower, upper, w, R, theta, base_ok, margin) -> np.ndarray:
-    """Feasible θ1 inside windows narrower than the grid step, found by maximizing the margin.
+    """θ1 values where feasibility differs from both grid neighbours, found with the margins.
 
     ``margin`` (M, 2, 4) holds the signed distances of θ3, θ5, θ6, θ7 to their ranges
-    (continuous in θ1). Between two infeasible grid points a window can exist only if
-    (a) the sets of violated joints at the two ends are disjoint (each violation ends
-    inside the cell), or (b) a violated joint's margin has a local maximum on the grid
-    that could rise to 0 within a cell (m_i plus twice its drop to the neighbours ≥ 0;
-    for a smooth peak the rise within a cell is at most the drop). Those brackets are
-    searched for the maximum of the smallest margin by vectorized 33-point sections;
-    returns the feasible θ1 values found (to be added to the grid).
+    (continuous in θ1). Feasibility can change twice between grid points only if
+
+    * (a) the two ends are infeasible and violate disjoint sets of joints (each violation
+      ends inside the cell), or a violated joint's margin has a grid maximum that could
+      rise to 0 within a cell — a hidden feasible window; or
+    * (b) the two ends are feasible and a joint's margin has a grid minimum that could
+      fall to 0 within a cell — a hidden infeasible dip.
+
+    "Could reach 0": the value plus (minus) twice its larger difference to the
+    neighbours crosses 0 (for a smooth extremum the excursion within a cell is at most
+    that difference). The brackets are searched for the extremum of the smallest margin
+    by vectorized 33-point sections; returns the θ1 values found (added to the grid).
     """
     found = []
     for s in (0, 1):
-        mj = np.where(base_ok[:, s, None], margin[:, s], -np.inf)  # (M, 4)
+        mj = np.where(base_ok[:, s, None], margin[:, s], np.nan)  # (M, 4)
         viol = mj < 0
         bad = viol.any(axis=1) & base_ok[:, s]
+        good = ~viol.any(axis=1) & base_ok[:, s]
         i = np.flatnonzero(bad[:-1] & bad[1:] & ~(viol[:-1] & viol[1:]).any(axis=1))
-        a_list, b_list = [theta[i]], [theta[i + 1]]
         left, mid, right = mj[:-2], mj[1:-1], mj[2:]
         with np.errstate(invalid="ignore"):
-            rise = np.maximum(mid - left, mid - right)
-        peak = (mid < 0) & (mid >= left) & (mid >= right) & np.isfinite(left) & np.isfinite(right)
-        k = np.flatnonzero((peak & (mid + 2.0 * rise >= 0)).any(axis=1)) + 1
-        a_list.append(theta[k - 1])
-        b_list.append(theta[k + 1])
-        a, b = np.concatenate(a_list), np.concatenate(b_list)
-        if not a.size:
-            continue
-        frac = np.linspace(0.0, 1.0, _SECTIONS)
-        rows = np.arange(len(a))
-        for _ in range(_MAX_ROUNDS):
-            pts = a[:, None] + (b - a)[:, None] * frac
-            _, ex, il, mg = solve_arrays(lengths, lower, upper, w, R, pts, margins=True)
-            feas = ex[..., s] & il[..., s, :].all(axis=-1)
-            done = feas.any(axis=1)
-            if done.all() or np.max(b - a) < _BRACKET_TOL:
-                break
-            val = np.where(ex[..., s] & il[..., s, _CLOSED].all(axis=-1), mg[..., s, :].min(axis=-1), -np.inf)
-            j = np.argmax(val, axis=1)
-            a = np.where(done, a, pts[rows, np.maximum(j - 1, 0)])
-            b = np.where(done, b, pts[rows, np.minimum(j + 1, _SECTIONS - 1)])
-        found.append(pts[feas])
+            peak = (mid < 0) & (mid >= left) & (mid >= right)
+            peak &= mid + 2.0 * np.maximum(mid - left, mid - right) >= 0
+            dip = (mid > 0) & (mid <= left) & (mid <= right)
+            dip &= mid - 2.0 * np.maximum(left - mid, right - mid) <= 0
+        k_peak = np.flatnonzero(peak.any(axis=1) & bad[1:-1]) + 1
+        k_dip = np.flatnonzero(dip.any(axis=1) & good[1:-1]) + 1
+        for a, b, sign in (
+            (
+                np.concatenate([theta[i], theta[k_peak - 1]]),
+                np.concatenate([theta[i + 1], theta[k_peak + 1]]),
+                1.0,
+            ),
+            (theta[k_dip - 1], theta[k_dip + 1], -1.0),
+        ):
+            if a.size:
+                found.append(_section_search(lengths, lower, upper, w, R, a, b, s, sign))
     return np.concatenate(found) if found else np.empty(0)
+
+
+def _section_search(lengths, lower, upper, w, R, a, b, s, sign) -> np.ndarray:
+    """Maximize sign × (smallest margin) in brackets [a, b] until a point whose feasibility
+    is the opposite of the brackets' ends appears; returns those points."""
+    frac = np.linspace(0.0, 1.0, _SECTIONS)
+    rows = np.arange(len(a))
+    want = sign > 0  # looking for feasible points (sign +1) or infeasible ones (sign −1)
+    for _ in range(_MAX_ROUNDS):
+        pts = a[:, None] + (b - a)[:, None] * frac
+        _, ex, il, mg = solve_arrays(lengths, lower, upper, w, R, pts, margins=True)
+        feas = ex[..., s] & il[..., s, :].all(axis=-1)
+        hit = feas == want
+        done = hit.any(axis=1)
+        if done.all() or np.max(b - a) < _BRACKET_TOL:
+            break
+        val = np.where(
+            ex[..., s] & il[..., s, _CLOSED].all(axis=-1), sign * mg[..., s, :].min(axis=-1), -np.inf
+        )
+        j = np.argmax(val, axis=1)
+        a = np.where(done, a, pts[rows, np.maximum(j - 1, 0)])
+        b = np.where(done, b, pts[rows, np.minimum(j + 1, _SECTIONS - 1)])
+    return pts[hit]
 
 
 def _refine(lengths, lower, upper, w, R, theta, ok, s) -> list[tuple[float, float]]:
@@ -200,31 +225,60 @@ def _refine(lengths, lower, upper, w, R, theta, ok, s) -> list[tuple[float, floa
     good = np.concatenate([theta[starts[left]], theta[ends[right]]])
     bad = np.concatenate([theta[starts[left] - 1], theta[ends[right] + 1]])
     if good.size:
-        good = _multisection(lengths, lower, upper, w, R, good, bad, s)
+        good = _refine_ends(lengths, lower, upper, w, R, good, bad, s)
         n_left = int(left.sum())
         lo[left] = good[:n_left]
         hi[right] = good[n_left:]
     return [(float(a), float(b)) for a, b in zip(lo, hi, strict=True)]
 
 
-def _multisection(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
-    """Shrink brackets (good feasible, bad infeasible) to < 1e-13 rad; returns the good ends."""
-    frac = np.arange(1, _SECTIONS) / _SECTIONS
-    for _ in range(_MAX_ROUNDS):
-        if np.max(np.abs(bad - good)) <= _BRACKET_TOL:
-            break
-        pts = good[:, None] + (bad - good)[:, None] * frac  # (K, 32) from the good side
-        _, exists, inlim = solve_arrays(lengths, lower, upper, w, R, pts)
-        ok = exists[..., s] & inlim[..., s, :].all(axis=-1)
-        # first infeasible section point: the feasibility change lies just before it
-        rows = np.arange(len(good))
-        all_ok = ok.all(axis=1)
-        first_bad = np.argmin(ok, axis=1)
-        before = np.where(first_bad > 0, pts[rows, np.maximum(first_bad - 1, 0)], good)
-        new_good = np.where(all_ok, pts[:, -1], before)
-        new_bad = np.where(all_ok, bad, pts[rows, first_bad])
-        good, bad = new_good, new_bad
-    return good
+def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
+    """Move each bracket (good feasible, bad infeasible) to the feasibility change, < 1e-13 rad.
+
+    Inside a closed-form sub-interval only θ3, θ5, θ6, θ7 can change feasibility there:
+    the change is the root of f(θ1) = margin + tol, found by the Illinois variant of
+    regula falsi (superlinear, bracketing). Where the closed-form conditions fail at the
+    bad end (a breakpoint), plain bisection of the feasibility is used.
+    """
+    Rl = R.tolist()
+    wl = [float(v) for v in w]
+    lo_l, hi_l = list(map(float, lower)), list(map(float, upper))
+
+    def base_and_f(th):
+        q = branch_scalar(lengths, lo_l, wl, Rl, th, s)
+        if q is None:
+            return False, -1.0
+        tol = LIMIT_TOL
+        base = lo_l[0] - tol <= th <= hi_l[0] + tol and q[1] <= hi_l[1] + tol and q[3] <= hi_l[3] + tol
+        # a hair inside the tolerance, so that every evaluator agrees the end is feasible
+        return base, scanned_margin(q, lo_l, hi_l) + tol - _END_SLACK
+
+    out = np.empty(len(good))
+    for k, (a, b) in enumerate(zip(good.tolist(), bad.tolist(), strict=True)):
+        _, fa = base_and_f(a)
+        base_b, fb = base_and_f(b)
+        side = 0
+        for _ in range(_MAX_ITER):
+            if abs(b - a) <= _BRACKET_TOL:
+                break
+            if base_b and fa > fb:
+                c = b - fb * (b - a) / (fb - fa)  # regula falsi
+                c = min(max(c, min(a, b) + 0.01 * abs(b - a)), max(a, b) - 0.01 * abs(b - a))
+            else:
+                c = 0.5 * (a + b)
+            base_c, fc = base_and_f(c)
+            if base_c and fc >= 0.0:
+                a, fa = c, fc
+                if side == 1:
+                    fb *= 0.5  # Illinois: halve the stale end
+                side = 1
+            else:
+                b, fb, base_b = c, (fc if base_c else fb), base_b and base_c
+                if side == -1:
+                    fa *= 0.5
+                side = -1
+        out[k] = a
+    return out
 
 
 def merge_intervals(intervals) -> list[tuple[float, float]]:
