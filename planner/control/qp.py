@@ -113,7 +113,7 @@ class OSQPQP:
     (``osqp.OSQP._solver``, osqp ≥ 1.0) directly: the public ``update``/``solve``
     wrappers add ~35 µs of Python per step (bookkeeping for derivatives, a namespace
     of the info fields). Polishing is switched on (and the step re-solved, warm) only
-    when a bound is within 1e-8 of being active: OSQP 1.x prints "Polishing not
+    when a bound is within 1e-8 (in units of the step) of being active: OSQP 1.x prints "Polishing not
     needed" to stdout at every polished solve with an empty active set, whatever
     ``verbose`` (osqp/osqp#785), and without an active bound the ADMM solution at
     eps 1e-11 needs no polishing. A step OSQP reports as "solved inaccurate" (its
@@ -183,13 +183,13 @@ class OSQPQP:
             ext.update_settings(self._polish[0])
             self._check()
             y = ext.solution.x
+        if ext.info.status_val == self._inaccurate:
+            self.inaccurate += 1
         return y * s
 
     def _check(self) -> None:
         info = self._ext.info
-        if info.status_val == self._inaccurate:
-            self.inaccurate += 1
-        elif info.status_val != self._solved:
+        if info.status_val not in (self._solved, self._inaccurate):
             raise SolverError(
                 f"OSQP did not solve the projection QP: {info.status}", status=info.status, solver="osqp"
             )
