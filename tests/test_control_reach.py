@@ -422,3 +422,16 @@ def test_step_timing_is_recorded_on_request(hoap):
     times = traj.extras["step_time"]
     assert times.shape == (51, 1) and times[0, 0] == 0.0 and np.all(times[1:] > 0.0)
     assert "step_time" not in MultiReferential(hoap, "hybrid").reach(HOAP_CENTRE, target, steps=5).extras
+
+
+def test_cartesian_mode_is_singularity_robust(hoap):
+    """From the straight, hanging arm (σ_min(J) = 0: the hand cannot move along the arm)
+    the damped step (λ = 1e-3 m/rad) stays bounded and converges; with λ = 1e-5, close
+    to the pseudo-inverse of W^θ = 0, the first steps burst to > 100 rad/s."""
+    q0 = np.zeros(4)
+    assert np.linalg.svd(hoap.jacobian(q0)[:3], compute_uv=False)[-1] < 1e-12
+    target = hoap.position(np.radians([30, 20, 10, 40]))  # nearer the shoulder: needs the elbow
+    damped = MultiReferential(hoap, "cartesian").reach(q0, target, steps=1000)
+    assert damped.info["converged"] and np.max(np.abs(damped.qd)) < 10.0
+    nearly_pinv = MultiReferential(hoap, "cartesian", damping=1e-5).reach(q0, target, steps=1000)
+    assert np.max(np.abs(nearly_pinv.qd[:10])) > 100.0
