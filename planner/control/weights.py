@@ -5,7 +5,7 @@ hand VITE by the diagonal W^x (m,) [1/m², and 1/rad² for orientation rows]. On
 ratio matters. The modes:
 
 =============  ==================================================================
-``cartesian``  W^θ = λ² I (λ = ``damping``) with θ^d = θ_t, i.e. damped least squares
+``cartesian``  W^θ = w_x λ² I (λ = ``damping``, m/rad) with θ^d = θ_t: damped least squares
                (Wampler): the minimal damping that keeps the step finite at a
                singularity; the joint VITE is ignored. With λ → 0 this is the
                Moore–Penrose step (W^θ = 0 in the paper).
