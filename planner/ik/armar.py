@@ -17,7 +17,7 @@ import numpy as np
 
 from planner._checks import as_matrix, as_pose, as_vector
 from planner.errors import InvalidInput, Unreachable
-from planner.ik.closed_form import LIMIT_TOL, solve_arrays, solve_scalar, wrist_center
+from planner.ik.closed_form import LIMIT_TOL, branch_scalar, solve_arrays, solve_scalar, wrist_center
 from planner.ik.elbow_height import elbow_height_intervals, solve_elbow_height
 from planner.ik.follow import HUMANLIKE_WEIGHTS, follow
 from planner.ik.humanlike import HumanlikePosture, posture_from_wrist
@@ -140,10 +140,11 @@ class ArmarIK:
         return q, ok
 
     # -- the whole redundancy -------------------------------------------------------
-    def scan(self, T) -> Scan:
-        """The θ1 grid of both branches and the refined per-branch intervals (see intervals)."""
+    def scan(self, T, *, window=None) -> Scan:
+        """The θ1 grid of both branches and the refined per-branch intervals (see intervals);
+        ``window`` = (lo, hi) scans θ1 ∈ [lo, hi] only."""
         T = self._pose(T)
-        return scan_theta1(self.lengths, self.lower, self.upper, self._wrist(T), T[:3, :3])
+        return scan_theta1(self.lengths, self.lower, self.upper, self._wrist(T), T[:3, :3], window=window)
 
     def intervals(self, T, *, branch: int | None = None) -> list[tuple[float, float]]:
         """Feasible θ1 intervals [(lo, hi), ...] (rad, sorted) under all seven limits.
@@ -199,59 +200,97 @@ class ArmarIK:
         if np.any(wts < 0) or not np.any(wts > 0):
             raise InvalidInput("weights must be ≥ 0 with at least one > 0")
         # q_ref itself solves T within the limits: it is the nearest (distance 0)
-        for sol in self.solve(T, q_ref[0]):
+        at_ref = self.solve(T, q_ref[0])
+        for sol in at_ref:
             if np.max(np.abs(sol - q_ref)) <= _SAME_TOL:
                 return sol
-        sc = self.scan(T)
+        # the solutions at θ1 = q_ref[0] bound the minimum, D* ≤ U; and D ≥ w_1 (θ1 − q_ref,1)²
+        # keeps the minimizer within |θ1 − q_ref,1| ≤ √(U / w_1): only that window is scanned
+        window = None
+        if len(at_ref) and wts[0] > 0:
+            bound = float(np.min((((at_ref - q_ref) ** 2) * wts).sum(axis=1)))
+            r = math.sqrt(bound / wts[0]) * (1 + 1e-9) + 1e-12
+            window = (q_ref[0] - r, q_ref[0] + r)
+        sc = self.scan(T, window=window)
         self._require(sc, T)
         return self._nearest_in(sc, T, q_ref, wts)[0]
 
     def _nearest_in(self, sc: Scan, T, q_ref, wts, *, restrict=None) -> tuple[np.ndarray, int, float]:
-        """Minimize the weighted distance over the intervals of ``sc``; ``restrict`` = (s, lo, hi)
-        keeps branch s and the θ1 interval containing [lo, hi] only. Returns (q, s, θ1)."""
+        """Minimize D(θ1) = Σ w_j (q_j(θ1) − q_ref,j)² over the intervals of ``sc``.
+
+        ``restrict`` = (s, lo, hi) keeps branch s and its intervals meeting [lo, hi] only.
+        Candidates: every interval end, and every grid local minimum of D that could beat
+        the best grid value (its value minus twice its rise to the neighbours — the most
+        a smooth minimum can hide within a cell — is below it), refined by
+        :func:`_newton_min`. Returns (q, branch index s, θ1).
+        """
         w, R = self._wrist(T), T[:3, :3]
+        wl, Rl, lo_l, hi_l = w.tolist(), R.tolist(), self._lower_list, self._upper_list
+        qr, wt = q_ref.tolist(), wts.tolist()
 
         def dist(th, s):
-            """D at θ (K, m) on branches s (K,); NaN where the branch does not exist."""
-            q, exists, _ = solve_arrays(self.lengths, self.lower, self.upper, w, R, th, clip=False)
-            rows = np.arange(len(s))
-            qs = q[rows, :, s]  # (K, m, 7)
-            d = (((qs - q_ref) ** 2) * wts).sum(axis=-1)
-            return np.where(exists[rows, :, s], d, np.nan)
+            q = branch_scalar(self.lengths, lo_l, wl, Rl, th, s)
+            if q is None:
+                return math.nan, None
+            return sum(c * (x - r) ** 2 for c, x, r in zip(wt, q, qr, strict=True)), q
 
-        cand_th, cand_s, br_lo, br_hi, iv_lo, iv_hi = [], [], [], [], [], []
         d_grid = np.where(sc.ok, (((sc.q - q_ref) ** 2) * wts).sum(axis=-1), np.inf)
+        results = []  # (D, θ1, s, q)
+        interior = []  # (D_grid, excursion bound, s, t0, a, b, lo, hi)
+        upper_bound = math.inf
         inf = np.array([np.inf])
         for s, ivs in enumerate(sc.branch_intervals):
             if restrict is not None:
                 ivs = [iv for iv in ivs if s == restrict[0] and iv[0] <= restrict[2] and iv[1] >= restrict[1]]
             if not ivs:
                 continue
+            for lo, hi in ivs:
+                for t in (lo, hi) if hi > lo else (lo,):
+                    val, q = dist(t, s)
+                    if q is not None:
+                        results.append((val, t, s, q))
             d = d_grid[:, s]
-            loc = np.isfinite(d) & (d <= np.concatenate([inf, d[:-1]])) & (d <= np.concatenate([d[1:], inf]))
-            idx = np.flatnonzero(loc[1:-1]) + 1
             ends = np.array(ivs)
-            k = np.searchsorted(ends[:, 0], sc.theta[idx], side="right") - 1
-            keep = (k >= 0) & (sc.theta[idx] < ends[np.maximum(k, 0), 1])
-            idx, k = idx[keep], k[keep]
-            cand_th += ends.ravel().tolist() + sc.theta[idx].tolist()
-            br_lo += ends.ravel().tolist() + np.maximum(ends[k, 0], sc.theta[idx - 1]).tolist()
-            br_hi += ends.ravel().tolist() + np.minimum(ends[k, 1], sc.theta[idx + 1]).tolist()
-            cand_s += [s] * (ends.size + len(idx))
-            iv_lo += np.repeat(ends[:, 0], 2).tolist() + ends[k, 0].tolist()
-            iv_hi += np.repeat(ends[:, 1], 2).tolist() + ends[k, 1].tolist()
-        if not cand_th:
+            k_all = np.searchsorted(ends[:, 0], sc.theta, side="right") - 1
+            allowed = (k_all >= 0) & (sc.theta <= ends[np.maximum(k_all, 0), 1]) & np.isfinite(d)
+            if allowed.any():
+                upper_bound = min(upper_bound, float(d[allowed].min()))
+            loc = allowed & (d <= np.concatenate([inf, d[:-1]])) & (d <= np.concatenate([d[1:], inf]))
+            for i in np.flatnonzero(loc[1:-1]) + 1:
+                lo, hi = ivs[int(k_all[i])]
+                if not lo < sc.theta[i] < hi:
+                    continue
+                t_l, t_m, t_r = sc.theta[i - 1], sc.theta[i], sc.theta[i + 1]
+                d_l, d_m, d_r = d[i - 1], d[i], d[i + 1]
+                rise = max((x - d_m for x in (d_l, d_r) if np.isfinite(x)), default=0.0)
+                t0 = t_m
+                if np.isfinite(d_l) and np.isfinite(d_r):  # vertex of the parabola through the three
+                    den = (t_m - t_l) * (d_m - d_r) - (t_m - t_r) * (d_m - d_l)
+                    if den != 0.0:
+                        num = (t_m - t_l) ** 2 * (d_m - d_r) - (t_m - t_r) ** 2 * (d_m - d_l)
+                        t0 = min(max(t_m - 0.5 * num / den, t_l), t_r)
+                interior.append(
+                    (float(d_m), float(d_m - 2.0 * rise), s, t0, max(lo, t_l), min(hi, t_r), lo, hi)
+                )
+        if not results and not interior:
             raise Unreachable("no feasible θ1 interval is left on this branch")
-        th = np.array(cand_th)
-        s_arr = np.array(cand_s)
-        th = _newton_min(dist, th, s_arr, np.array(br_lo), np.array(br_hi), np.array(iv_lo), np.array(iv_hi))
-        q, exists, inlim = solve_arrays(self.lengths, self.lower, self.upper, w, R, th)
-        rows = np.arange(len(th))
-        qs = q[rows, s_arr]
-        feas = exists[rows, s_arr] & inlim[rows, s_arr].all(axis=-1)
-        d = np.where(feas, (((qs - q_ref) ** 2) * wts).sum(axis=-1), np.inf)
-        best = int(np.argmin(d))
-        return qs[best].copy(), int(s_arr[best]), float(th[best])
+        upper_bound = min([upper_bound] + [r[0] for r in results])
+        for _, bound, s, t0, a, b, lo, hi in sorted(interior):
+            if bound > upper_bound:
+                continue
+            t = _newton_min(lambda th, s=s: dist(th, s)[0], t0, a, b, lo, hi)
+            val, q = dist(t, s)
+            if q is not None:
+                results.append((val, t, s, q))
+                upper_bound = min(upper_bound, val)
+        tol = LIMIT_TOL
+        feasible = [
+            r
+            for r in results
+            if all(lo - tol <= x <= hi + tol for x, lo, hi in zip(r[3], lo_l, hi_l, strict=True))
+        ]
+        val, t, s, q = min(feasible or results, key=lambda r: r[0])
+        return np.clip(np.array(q), self.lower, self.upper), int(s), float(t)
 
     # -- the paper's elbow-height route (cross-check) ---------------------------------
     def elbow_height_intervals(self, T) -> list[tuple[float, float]]:
@@ -337,38 +376,27 @@ def _dot(a, b) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def _newton_min(dist, th, s, lo, hi, iv_lo, iv_hi) -> np.ndarray:
-    """Safeguarded Newton on D(θ) within brackets [lo, hi], vectorized over candidates.
+def _newton_min(D, t: float, a: float, b: float, lo: float, hi: float) -> float:
+    """Safeguarded Newton for min D(θ) on the bracket [a, b] inside the interval [lo, hi].
 
-    D' and D'' by central differences (step ``_FD_STEP``, smaller near the ends
-    [iv_lo, iv_hi] of the feasible interval, where the closed form can be √-singular);
-    a Newton step leaving the bracket, or a non-convex D, falls back to bisection of
-    the bracket on the sign of D'.
-    Candidates with lo == hi (interval ends) stay put.
+    D' and D'' by central differences (step ``_FD_STEP``, smaller near the interval ends
+    where the closed form can be √-singular); the bracket shrinks on the sign of D', and
+    a Newton step leaving it, or a non-convex D, is replaced by bisection. Stops when
+    the step is below 1e-12 rad.
     """
-    th = th.copy()
-    active = hi > lo
     for _ in range(_NEWTON_ITERS):
-        if not active.any():
-            break
-        idx = np.flatnonzero(active)
-        t = th[idx]
-        # the closed form is √-singular at reach boundaries: keep the stencil well inside
-        h = np.minimum(_FD_STEP, 0.1 * np.minimum(t - iv_lo[idx], iv_hi[idx] - t))
-        h = np.maximum(h, 1e-12)
-        pts = t[:, None] + h[:, None] * np.array([-1.0, 0.0, 1.0])
-        d = dist(pts, s[idx])
-        d1 = (d[:, 2] - d[:, 0]) / (2 * h)
-        d2 = (d[:, 2] - 2 * d[:, 1] + d[:, 0]) / (h * h)
-        a, b = lo[idx], hi[idx]
-        a = np.where(d1 > 0, a, np.where(d1 < 0, t, a))
-        b = np.where(d1 < 0, b, np.where(d1 > 0, t, b))
-        lo[idx], hi[idx] = a, b
-        with np.errstate(divide="ignore", invalid="ignore"):
-            newton = t - d1 / d2
-        good = np.isfinite(newton) & (d2 > 0) & (newton > a) & (newton < b)
-        new = np.where(good, newton, 0.5 * (a + b))
-        new = np.where(np.isfinite(d1), new, 0.5 * (a + b))
-        th[idx] = new
-        active[idx] = (np.abs(new - t) > 1e-13) & (b - a > 1e-13)
-    return th
+        h = max(min(_FD_STEP, 0.1 * (t - lo), 0.1 * (hi - t)), 1e-12)
+        dm, d0, dp = D(t - h), D(t), D(t + h)
+        d1 = (dp - dm) / (2.0 * h)
+        d2 = (dp - 2.0 * d0 + dm) / (h * h)
+        if d1 > 0:
+            b = t
+        elif d1 < 0:
+            a = t
+        new = t - d1 / d2 if (d2 > 0 and math.isfinite(d1)) else 0.5 * (a + b)
+        if not a < new < b:
+            new = 0.5 * (a + b)
+        if abs(new - t) < 1e-12 or b - a < 1e-12:
+            return new
+        t = new
+    return t

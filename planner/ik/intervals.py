@@ -120,11 +120,21 @@ def _quadratic_roots(a2: float, a1: float, a0: float) -> list[float]:
     return roots
 
 
-def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN) -> Scan:
-    """Evaluate both branches on the θ1 grid and refine every feasibility change."""
+def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN, window=None) -> Scan:
+    """Evaluate both branches on the θ1 grid and refine every feasibility change.
+
+    ``window`` = (lo, hi) restricts the scan to θ1 ∈ [lo, hi] ∩ θ1's range (same grid
+    step); the window's bounds then end the intervals that cross them.
+    """
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     bps = closed_form_breakpoints(lengths, lower, upper, w)
+    if window is not None:
+        lo_w, hi_w = max(float(window[0]), lower[0]), min(float(window[1]), upper[0])
+        if hi_w - lo_w < 1e-9:
+            mid = 0.5 * (lo_w + hi_w)
+            lo_w, hi_w = max(mid - 1e-9, lower[0]), min(mid + 1e-9, upper[0])
+        bps = np.concatenate([[lo_w], bps[(bps > lo_w) & (bps < hi_w)], [hi_w]])
     step = (upper[0] - lower[0]) / n_scan
     pieces = [bps[:1]]
     for a, b in zip(bps[:-1], bps[1:], strict=True):
