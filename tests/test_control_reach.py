@@ -435,3 +435,28 @@ def test_cartesian_mode_is_singularity_robust(hoap):
     assert damped.info["converged"] and np.max(np.abs(damped.qd)) < 10.0
     nearly_pinv = MultiReferential(hoap, "cartesian", damping=1e-5).reach(q0, target, steps=1000)
     assert np.max(np.abs(nearly_pinv.qd[:10])) > 100.0
+
+
+@pytest.mark.parametrize("mode", ["cartesian", "hybrid-jla"])
+def test_qp_solvers_agree_when_pressing_on_bounds(mode, armar):
+    """ARMAR starting with two joints 0.02 rad inside a limit and a goal pushing them
+    further: the bounds are active on many steps. OSQP (fast path, warm-started) and
+    DAQP solve every step, keep the bounds to 1e-9 rad and give the same rollout (the
+    cold retry and the eq. 12 floor in the QP exist for this case: without them OSQP
+    stalled at max_iter on some steps)."""
+    q0 = ARMAR_CENTRE.copy()
+    q0[1], q0[5] = armar.upper[1] - 0.02, armar.lower[5] + 0.02
+    goal = q0 + np.radians([10.0, 17.0, -15.0, 20.0, 10.0, -17.0, 5.0])
+    target = armar.position(np.clip(goal, armar.lower, armar.upper))
+    runs = {
+        solver: MultiReferential(armar, mode, projection="qp", solver=solver).reach(
+            q0, target, steps=600, stop=False
+        )
+        for solver in ("osqp", "daqp")
+    }
+    for traj in runs.values():
+        assert traj.info["max_qp_excess"] <= 1e-9 and traj.info["qp_inaccurate_steps"] == 0
+        assert np.linalg.norm(traj.x[-1] - target) <= 1e-6
+    at_bound = np.any((runs["daqp"].q - armar.lower <= 1e-9) | (armar.upper - runs["daqp"].q <= 1e-9), axis=1)
+    assert at_bound.sum() > 50
+    np.testing.assert_allclose(runs["osqp"].q, runs["daqp"].q, atol=1e-5)
