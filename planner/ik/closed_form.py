@@ -229,17 +229,25 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     th4 = np.arccos(c4)
     s4 = np.sqrt(1.0 - c4 * c4)
     gamma = np.arctan2(b_, a_)
-    delta = np.arccos(np.clip(np.nan_to_num(ratio), -1.0, 1.0))
+    c_d = np.clip(np.nan_to_num(ratio), -1.0, 1.0)
+    delta = np.arccos(c_d)
     sig = np.array([1.0, -1.0])
     ex = lambda x: np.asarray(x)[..., None]  # noqa: E731 - broadcast over the branch axis
     th2 = _wrap_arr(ex(gamma) + sig * ex(delta), lower[1])
-    c2, s2 = np.cos(th2), np.sin(th2)
+    # cos and sin of θ2 = γ + σδ by the addition formulas (no trigonometric calls)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c_g = np.where(rr > 0.0, a_ / rr, 1.0)
+        s_g = np.where(rr > 0.0, b_ / rr, 0.0)
+    s_d = np.sqrt(1.0 - c_d * c_d)
+    c2 = ex(c_g * c_d) - sig * ex(s_g * s_d)
+    s2 = ex(s_g * c_d) + sig * ex(c_g * s_d)
     c1b, s1b, c4b, s4b = ex(c1), ex(s1), ex(c4), ex(s4)
     ux, uy, uz = c1b * c2, s1b * c2, -s2
     fx, fy, fz = (ex(vx) - lu * ux) / lf, (ex(vy) - lu * uy) / lf, (ex(wz) - lu * uz) / lf
     x2x, x2y, x2z = s2 * c1b, s2 * s1b, c2
-    th3 = _wrap_arr(np.arctan2(fx * x2x + fy * x2y + fz * x2z, -(fx * s1b - fy * c1b)), lower[2])
-    c3, s3 = np.cos(th3), np.sin(th3)
+    y3, x3 = fx * x2x + fy * x2y + fz * x2z, -(fx * s1b - fy * c1b)
+    th3 = _wrap_arr(np.arctan2(y3, x3), lower[2])
+    c3, s3 = _unit(x3, y3)
     X3x, X3y, X3z = -s3 * x2x + c3 * s1b, -s3 * x2y - c3 * c1b, -s3 * x2z
     Z3x, Z3y, Z3z = c3 * x2x + s3 * s1b, c3 * x2y - s3 * c1b, c3 * x2z
     X4x, X4y, X4z = c4b * X3x + s4b * ux, c4b * X3y + s4b * uy, c4b * X3z + s4b * uz
@@ -252,9 +260,8 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     oy = -(Z3x * r[0][1] + Z3y * r[1][1] + Z3z * r[2][1])
     ay = -(Z3x * r[0][2] + Z3y * r[1][2] + Z3z * r[2][2])
     oz = Z4x * r[0][1] + Z4y * r[1][1] + Z4z * r[2][1]
-    th5 = np.arctan2(-oy, -ox)
-    c5, s5 = np.cos(th5), np.sin(th5)
-    th5 = _wrap_arr(th5, lower[4])
+    th5 = _wrap_arr(np.arctan2(-oy, -ox), lower[4])
+    c5, s5 = _unit(-ox, -oy)
     th6 = np.arctan2(-oz, -c5 * ox - s5 * oy)
     th7 = np.arctan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay)
     q = np.empty(shape + (2, 7))
@@ -283,6 +290,13 @@ def _circular_margin(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarra
     """Signed angular distance of x to the arc [lo, hi]: positive inside, negative outside."""
     x = lo + np.mod(x - lo, _TWO_PI)
     return np.where(x <= hi, np.minimum(x - lo, hi - x), -np.minimum(x - hi, lo + _TWO_PI - x))
+
+
+def _unit(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(cos, sin) of atan2(y, x) without trigonometric calls; (1, 0) where x = y = 0."""
+    h = np.hypot(x, y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(h > 0.0, x / h, 1.0), np.where(h > 0.0, y / h, 0.0)
 
 
 def _wrap_arr(x: np.ndarray, lo: float) -> np.ndarray:
