@@ -69,8 +69,13 @@ def test_urdf_like_arm_position():
 
 def test_unreachable_and_errors():
     arm = pl.robots.hoap2()
-    with pytest.raises(pl.Unreachable, match="no configuration within the joint limits"):
+    with pytest.raises(pl.Unreachable, match="out of reach"):
         pl.ik.solve_numeric(arm, [1.0, 0.0, 0.0], np.zeros(4), restarts=3)
+    # a hand position across the torso: only reachable with the abduction SAA below −5°
+    free = pl.robots.hoap2(lower_deg=(-179,) * 4, upper_deg=(179,) * 4)
+    target = free.position([0.0, -1.2, 0.0, 0.5])
+    with pytest.raises(pl.Unreachable, match="only outside the joint limits.*SAA"):
+        pl.ik.solve_numeric(arm, target, np.zeros(4))
     with pytest.raises(pl.InvalidInput, match="target"):
         pl.ik.solve_numeric(arm, [1.0, 0.0], np.zeros(4))
     with pytest.raises(pl.InvalidInput, match="target"):

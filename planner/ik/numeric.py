@@ -54,6 +54,7 @@ _SOLVER_PREFERENCE = ("daqp", "quadprog", "proxqp", "osqp")
 # daqp's default primal tolerance (1e-6) lets a step leave an active bound by ~1e-7,
 # which the clip then undoes: the iteration stalls at ‖e‖ ~ 1e-8.
 _SOLVER_OPTIONS = {"daqp": {"primal_tol": 1e-12}}
+_FREE = 1e3  # rad or m: "no limits" for the diagnosis of an unreachable target
 _TIGHT = 1e-14  # m / rad: restoration target inside the nearest phase
 _MAX_STEP = 0.2  # rad per phase-1 step: stay on the branch of solutions nearest to the start
 
@@ -93,9 +94,14 @@ class _Problem:
         )
 
 
-def _reach(prob: _Problem, q: np.ndarray, *, tol: float, max_iter: int) -> tuple[np.ndarray, float]:
-    """Phase 1: bounded Levenberg–Marquardt from q; returns (q, ‖e‖)."""
-    lower, upper = prob.arm.lower, prob.arm.upper
+def _reach(
+    prob: _Problem, q: np.ndarray, *, tol: float, max_iter: int, bounds=None
+) -> tuple[np.ndarray, float]:
+    """Phase 1: bounded Levenberg–Marquardt from q; returns (q, ‖e‖).
+
+    ``bounds`` = (lower, upper) replaces the joint limits (the diagnosis of a failure).
+    """
+    lower, upper = bounds if bounds is not None else (prob.arm.lower, prob.arm.upper)
     n = q.shape[0]
     e, J = prob.error_jacobian(q)
     err = float(np.linalg.norm(e))
@@ -206,6 +212,18 @@ def _nearest(prob: _Problem, q: np.ndarray, q0: np.ndarray, *, tol: float, max_i
     return q
 
 
+def _wrap_into_limits(arm, q: np.ndarray) -> np.ndarray:
+    """Revolute joints shifted by multiples of 2π into [lower, upper] where possible, else to
+    the representative nearest to the range."""
+    q = q.copy()
+    for j, joint in enumerate(arm.joints):
+        if joint.revolute:
+            lo, hi = arm.lower[j], arm.upper[j]
+            x = lo + np.mod(q[j] - lo, 2 * np.pi)  # in [lo, lo + 2π)
+            q[j] = x if x <= hi or x - hi <= lo - (x - 2 * np.pi) else x - 2 * np.pi
+    return q
+
+
 def solve_numeric(
     arm,
     target,
@@ -254,7 +272,9 @@ def solve_numeric(
         Bad target or q0 shape, non-finite values, a non-rigid pose, bad options.
     Unreachable
         No in-limit configuration reaching the target was found from q0 and the
-        random restarts.
+        random restarts; the message says whether the target is out of reach (no
+        solution even without limits) or reachable only outside the limits, and which
+        joints a solution without limits violates.
     """
     q0 = arm.check_q(q0, "q0")
     target_arr = np.asarray(target, dtype=float) if not isinstance(target, (str, bytes)) else None
@@ -291,9 +311,28 @@ def solve_numeric(
         if err <= tol:
             q = _nearest(prob, q, q0, tol=tol, max_iter=int(max_iter))
             return np.clip(q, arm.lower, arm.upper)
+    # without the limits: out of reach, or only outside the limits (and which joints)?
+    free = (np.full(arm.n, -_FREE), np.full(arm.n, _FREE))
+    q, err = _reach(prob, np.clip(q0, arm.lower, arm.upper), tol=tol, max_iter=int(max_iter), bounds=free)
     kind = "pose" if prob.pose else "position"
+    if err > tol:
+        raise Unreachable(
+            f"the target {kind} is out of reach of {arm.name}: no configuration reaches it even "
+            f"without joint limits (smallest error {min(best_err, err):.3g} from q0 and {restarts} "
+            "random restarts); move the target into the workspace"
+        )
+    wrapped = _wrap_into_limits(arm, q)
+    if np.all((wrapped >= arm.lower) & (wrapped <= arm.upper)):
+        # the bounded search missed it, the unbounded one found it: continue from there
+        return np.clip(_nearest(prob, wrapped, q0, tol=tol, max_iter=int(max_iter)), arm.lower, arm.upper)
+    names = arm.joint_names
+    over = [
+        f"{names[j]} = {wrapped[j]:.4g} outside [{arm.lower[j]:.4g}, {arm.upper[j]:.4g}]"
+        for j in range(arm.n)
+        if not arm.lower[j] <= wrapped[j] <= arm.upper[j]
+    ]
     raise Unreachable(
-        f"no configuration within the joint limits of {arm.name} reaches the target {kind}: "
-        f"the smallest error found from q0 and {restarts} random restarts is {best_err:.3g} "
-        "(target out of reach, or reachable only outside the joint limits)"
+        f"the target {kind} is reachable by {arm.name} only outside the joint limits: no in-limit "
+        f"configuration was found from q0 and {restarts} random restarts (smallest error "
+        f"{best_err:.3g}); a solution without limits has " + ", ".join(over)
     )
