@@ -74,6 +74,17 @@ def test_unreachable_and_errors():
     # a hand position across the torso: only reachable with the abduction SAA below −5°
     free = pl.robots.hoap2(lower_deg=(-179,) * 4, upper_deg=(179,) * 4)
     target = free.position([0.0, -1.2, 0.0, 0.5])
+    # independent certificate: on a 30⁴ grid of the limits every node is ≥ d from the target, and
+    # ‖∂p/∂q_j‖ ≤ l_u + l_f (shoulder joints), ≤ l_f (elbow), so no in-limit q comes nearer than
+    # d − Σ_j L_j h_j / 2 > 0
+    grid = [np.linspace(arm.lower[j], arm.upper[j], 30) for j in range(4)]
+    G = np.stack(np.meshgrid(*grid, indexing="ij"), -1).reshape(-1, 4)
+    d = min(
+        np.linalg.norm(arm.fk_batch(G[i : i + 100000])[:, :3, 3] - target, axis=1).min()
+        for i in range(0, len(G), 100000)
+    )
+    h = (arm.upper - arm.lower) / 29
+    assert d - (0.23 * (h[0] + h[1] + h[2]) + 0.13 * h[3]) / 2 > 0
     with pytest.raises(pl.Unreachable, match="only outside the joint limits.*SAA"):
         pl.ik.solve_numeric(arm, target, np.zeros(4))
     with pytest.raises(pl.InvalidInput, match="target"):
