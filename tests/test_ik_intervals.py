@@ -88,6 +88,11 @@ def test_reachable_only_outside_the_limits(ik):
     q = np.array([np.radians(150.0), 0.2, -0.5, np.radians(160.0), 1.0, 0.1, 0.1])
     T = pl.kinematics.dh_fk(arm_free.dh, q)
     assert ik.intervals(T) == []
+    # independent checks: no θ1 of a dense scan has a solution, and the numeric IK finds none
+    th = np.linspace(-np.pi / 2, np.pi / 2, 100001)
+    assert not _feasible(ik, T, th).any()
+    with pytest.raises(pl.Unreachable):
+        pl.ik.solve_numeric(ik.arm, T, np.zeros(7), closed_form=False, restarts=5)
     with pytest.raises(pl.Unreachable, match="only outside the joint limits") as err:
         ik.nearest(T, np.zeros(7))
     assert "theta" in str(err.value)
