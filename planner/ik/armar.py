@@ -28,8 +28,8 @@ __all__ = ["ArmarIK"]
 _FD_STEP = 1e-7  # rad, finite-difference step of the 1-D Newton refinement in nearest()
 _NEWTON_ITERS = 30
 _SAME_TOL = 1e-9  # rad: q_ref closer than this to the solution at θ1 = q_ref[0] is that solution
-_ORTHO_TOL = 1e-6
-_BATCH_CHUNK = 8192  # poses per vectorized pass in solve_batch  # as planner._checks.as_pose
+_ORTHO_TOL = 1e-6  # as planner._checks.as_pose
+_BATCH_CHUNK = 8192  # poses per vectorized pass in solve_batch
 
 
 class ArmarIK:
@@ -199,6 +199,10 @@ class ArmarIK:
         interval ends and every local minimum of the distance on the scan grid, each
         refined by safeguarded Newton iterations (finite-difference derivatives of the
         closed form, bracketed by the neighbouring grid points) to ~1e-12 rad in θ1.
+        When θ1 = q_ref[0] has a solution, its distance U bounds the minimum and
+        D ≥ w_1 (θ1 − q_ref,1)² confines the search to |θ1 − q_ref,1| ≤ √(U / w_1).
+        Near the stretched arm (θ4 → 0) dq/dθ1 is unbounded and the distance is exact
+        only to ~1e-8.
         ``nearest(fk(q), q)`` returns q except where θ4 ≈ 0 (stretched arm: only θ3 + θ5
         is determined there). Raises :class:`Unreachable` when there is no solution.
         """
@@ -220,6 +224,8 @@ class ArmarIK:
             r = math.sqrt(bound / wts[0]) * (1 + 1e-9) + 1e-12
             window = (q_ref[0] - r, q_ref[0] + r)
         sc = self.scan(T, window=window)
+        if window is not None and not (sc.branch_intervals[0] or sc.branch_intervals[1]):
+            sc = self.scan(T)  # the solution at q_ref[0] sat on a limit: scan everything
         self._require(sc, T)
         return self._nearest_in(sc, T, q_ref, wts)[0]
 

@@ -26,12 +26,16 @@ change of feasibility between neighbouring points is then refined until the brac
 below 1e-13 rad: by regula falsi (Illinois) on the smallest signed limit margin of θ3,
 θ5, θ6, θ7, which is continuous in θ1, or by bisection next to a closed-form event.
 Interval ends at the closed-form events are exact (the grid contains them); the
-others are exact to ~1e-13 rad. A feasible window narrower than the grid step
-(≈ 2.6 mrad by default) that does not contain a closed-form
-breakpoint, and likewise an infeasible dip between two feasible grid points, is searched
-for with the margins of θ3, θ5, θ6, θ7 (signed distances to the ranges, continuous in
-θ1): around grid extrema of a margin that could cross 0 within a cell, and in cells
-whose two ends violate different joints (see ``_hidden_windows``).
+others are exact to ~1e-13 rad.
+
+Between two grid points (step ≈ 2.6 mrad by default) feasibility could change twice: a
+narrow feasible window, or a narrow infeasible dip. These are searched for with the
+margins of θ3, θ5, θ6, θ7 (signed distances to the ranges, continuous in θ1): around
+grid extrema of a margin that could cross 0 within a cell, and in cells whose two ends
+violate different joints (see ``_hidden_windows``). That search assumes the margins are
+smooth on the scale of a cell, so it is a safeguard, not a proof: a window narrower
+than the grid step with a sharper margin profile can still be missed (none was, on 400
+random poses × 2 branches checked against a 200,001-point scan).
 """
 
 from __future__ import annotations
