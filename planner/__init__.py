@@ -1,6 +1,6 @@
 """planner: optimization-based motion planning of redundant robot arms."""
 
-from planner import control, ik, kinematics, metrics, problems, robots
+from planner import control, ik, kinematics, metrics, problems, robots, timing, trajopt
 from planner.errors import InvalidInput, PlannerError, ProblemFileError, SolverError, Unreachable
 from planner.trajectory import Trajectory
 
@@ -17,5 +17,7 @@ __all__ = [
     "metrics",
     "problems",
     "robots",
+    "timing",
+    "trajopt",
 ]
 __version__ = "0.1.0"

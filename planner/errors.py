@@ -12,6 +12,8 @@ __all__ = [
     "Unreachable",
     "SolverError",
     "ProblemFileError",
+    "InfeasibleProblem",
+    "NotConverged",
 ]
 
 
@@ -56,3 +58,16 @@ class ProblemFileError(InvalidInput):
         super().__init__(message)
         self.path = path
         self.key = key
+
+
+class InfeasibleProblem(SolverError):
+    """The constraints cannot all hold, e.g. a duration too short for the velocity limit.
+
+    ``status`` is the solver's infeasibility status (``"primal infeasible"``,
+    ``"Infeasible_Problem_Detected"``, ...).
+    """
+
+
+class NotConverged(SolverError):
+    """The solver stopped without an accepted solution (iteration limit, numerical
+    trouble, an answer that violates the constraints); ``status`` says which."""

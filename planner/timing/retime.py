@@ -1,0 +1,145 @@
+"""Time-optimal retiming of a joint path under velocity and acceleration limits (TOPP-RA).
+
+The geometric path q(s) is the cubic spline through the waypoints (``toppra.
+SplineInterpolator``, s the cumulative chord length in joint space). TOPP-RA (Pham &
+Pham 2018) finds the fastest rest-to-rest s(t) with, per joint j,
+
+    |q̇_j| = |q'_j(s) ṡ| ≤ v_max,j,    |q̈_j| = |q'_j(s) s̈ + q''_j(s) ṡ²| ≤ a_max,j,
+
+imposed at the gridpoints only, so the time-parametrized output overshoots between
+them. :func:`retime` therefore checks the returned samples (every dt, the analytic
+derivatives of the retimed spline) and re-solves with limits scaled down by the
+observed overshoot and a grid twice as fine, until both hold to 0.5 %.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from planner._checks import as_matrix, as_vector
+from planner.errors import InfeasibleProblem, InvalidInput, NotConverged
+from planner.trajectory import Trajectory
+
+__all__ = ["retime"]
+
+_TOL = 0.005
+_ROUNDS = 8
+
+
+def _waypoints(path) -> np.ndarray:
+    Q = path.q if isinstance(path, Trajectory) else as_matrix(path, (-1, -1), "path")
+    if Q.shape[0] < 2:
+        raise InvalidInput("path needs at least two waypoints (K, n)")
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(Q, axis=0), axis=1) > 1e-12])
+    Q = Q[keep]
+    if Q.shape[0] < 2:
+        raise InvalidInput("path does not move: every waypoint is the same configuration")
+    return Q
+
+
+def _limit(value, n: int, name: str) -> np.ndarray:
+    arr = np.full(n, float(value)) if np.ndim(value) == 0 else value
+    arr = as_vector(arr, n, name)
+    if np.any(arr <= 0):
+        raise InvalidInput(f"{name} must be positive (a scalar or one value per joint), got {arr.tolist()}")
+    return arr
+
+
+def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
+    """Fastest rest-to-rest timing of ``path`` within the limits, sampled every ≈ dt.
+
+    Parameters
+    ----------
+    path : array (K, n) or Trajectory
+        Waypoints [rad] (a Trajectory's ``q``); repeated consecutive waypoints are dropped.
+    v_max, a_max : float or array (n,)
+        Joint velocity [rad/s] and acceleration [rad/s²] limits.
+    dt : float
+        Sample step [s]; the step used is T / round(T / dt) so the grid is uniform.
+    arm : Arm, optional
+        Fills the hand positions ``x`` of the result.
+
+    Returns
+    -------
+    Trajectory
+        q, q̇, q̈ from the retimed spline; ``info``: duration [s], peak_jerk [rad/s³]
+        (max over joints of |Δq̈| / dt on the samples), velocity_ratio and
+        acceleration_ratio (max |q̇_j| / v_max,j and |q̈_j| / a_max,j, ≤ 1.005), rounds
+        (TOPP-RA solves), gridpoints, solve_time [s].
+
+    Raises
+    ------
+    InvalidInput
+        Bad shapes, non-positive limits or dt, a path that does not move.
+    InfeasibleProblem
+        TOPP-RA found no feasible parametrization.
+    NotConverged
+        The limits still did not hold to 0.5 % after the corrections.
+    """
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    Q = _waypoints(path)
+    n = Q.shape[1]
+    v_max, a_max = _limit(v_max, n, "v_max"), _limit(a_max, n, "a_max")
+    if not (np.ndim(dt) == 0 and np.isfinite(dt) and dt > 0):
+        raise InvalidInput(f"dt must be a positive number of seconds, got {dt!r}")
+    if arm is not None and arm.n != n:
+        raise InvalidInput(f"arm has {arm.n} joints but the path has {n}")
+    ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Q, axis=0), axis=1))])
+    ss /= ss[-1]
+    spline = ta.SplineInterpolator(ss, Q)
+    grid = max(100, 20 * Q.shape[0])
+    scale_v, scale_a = 1.0, 1.0
+    start = time.perf_counter()
+    rounds = 0
+    while True:
+        rounds += 1
+        lim_v = np.column_stack([-v_max, v_max]) * scale_v
+        lim_a = np.column_stack([-a_max, a_max]) * scale_a
+        instance = algo.TOPPRA(
+            [constraint.JointVelocityConstraint(lim_v), constraint.JointAccelerationConstraint(lim_a)],
+            spline,
+            gridpoints=np.linspace(0.0, 1.0, grid + 1),
+            parametrizer="ParametrizeConstAccel",
+        )
+        timed = instance.compute_trajectory(0.0, 0.0)
+        if timed is None:
+            raise InfeasibleProblem(
+                "TOPP-RA found no feasible time parametrization of the path under these limits",
+                status="infeasible",
+                solver="toppra",
+            )
+        T = float(timed.duration)
+        t = np.linspace(0.0, T, max(int(round(T / dt)), 2) + 1)
+        q, qd, qdd = timed(t), timed(t, 1), timed(t, 2)
+        ratio_v = float(np.max(np.abs(qd) / v_max))
+        ratio_a = float(np.max(np.abs(qdd) / a_max))
+        if ratio_v <= 1 + _TOL and ratio_a <= 1 + _TOL:
+            break
+        if rounds == _ROUNDS:
+            raise NotConverged(
+                f"the retimed path still exceeds the limits after {_ROUNDS} TOPP-RA solves "
+                f"(velocity ×{ratio_v:.4f}, acceleration ×{ratio_a:.4f}); use fewer, smoother waypoints",
+                status="limits_violated",
+                solver="toppra",
+            )
+        scale_v *= min(1.0, 1.0 / ratio_v)
+        scale_a *= min(1.0, 1.0 / ratio_a)
+        grid *= 2
+    q[0], q[-1] = Q[0], Q[-1]
+    h = t[1] - t[0]
+    info = {
+        "duration": T,
+        "peak_jerk": float(np.max(np.abs(np.diff(qdd, axis=0)) / h)),
+        "velocity_ratio": ratio_v,
+        "acceleration_ratio": ratio_a,
+        "rounds": rounds,
+        "gridpoints": grid + 1,
+        "solve_time": time.perf_counter() - start,
+        "solver": "toppra",
+    }
+    return Trajectory(t, q, qd=qd, qdd=qdd, arm=arm, info=info)

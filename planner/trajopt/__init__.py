@@ -1,0 +1,7 @@
+"""Minimum-jerk trajectory optimization (CasADi transcription, OSQP and IPOPT) and the
+optimality gap of a trajectory against it."""
+
+from planner.trajopt.gap import optimality_gap
+from planner.trajopt.min_jerk import min_jerk
+
+__all__ = ["min_jerk", "optimality_gap"]

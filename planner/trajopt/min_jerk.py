@@ -1,0 +1,269 @@
+"""Minimum-jerk rest-to-rest motions of an arm (Flash & Hogan), by direct transcription.
+
+    minimize   ∫₀ᵀ ‖q⃛‖² dt                     (cost="joint")
+           or  ∫₀ᵀ ‖x⃛‖² dt + w ∫₀ᵀ ‖q⃛‖² dt      (cost="hand", x = p(q) the hand position)
+    subject to q(0) = q0, q̇ = q̈ = 0 at t = 0 and t = T,
+               q(T) = q_goal, or the hand at the target position / pose,
+               lower ≤ q ≤ upper, |q̇| ≤ v_max, |q̈| ≤ a_max, |q⃛| ≤ j_max (when given).
+
+See :mod:`planner.trajopt.transcription` (triple integrator, exact between knots),
+:mod:`planner.trajopt.qp` (the joint cost as a QP) and :mod:`planner.trajopt.nlp`
+(IPOPT). With inactive bounds the joint optimum is the quintic
+q0 + Δq (10s³ − 15s⁴ + 6s⁵), of cost 720 ‖Δq‖² / T⁵ (Flash & Hogan 1985).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner._checks import as_matrix, as_pose, as_vector
+from planner.errors import InvalidInput, NotConverged
+from planner.trajectory import Trajectory
+from planner.trajopt.nlp import hand_nlp
+from planner.trajopt.qp import joint_qp
+from planner.trajopt.transcription import Layout, Solution, bounds, quintic_guess, resample_guess
+
+__all__ = ["min_jerk", "solve"]
+
+_COSTS = ("hand", "joint")
+
+
+def _limit(value, n: int, name: str):
+    if value is None:
+        return None
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (n,)) if np.ndim(value) == 0 else value
+    arr = as_vector(arr, n, name)
+    if np.any(arr <= 0):
+        raise InvalidInput(f"{name} must be positive (a scalar or one value per joint), got {arr.tolist()}")
+    return arr
+
+
+def _target(target):
+    arr = np.asarray(target, dtype=float) if not isinstance(target, (str, bytes)) else None
+    if arr is not None and arr.shape == (4, 4):
+        return as_pose(arr, "target"), "pose"
+    return as_vector(target, 3, "target (a (3,) position or a (4, 4) pose)"), "position"
+
+
+def solve(
+    arm,
+    q0,
+    *,
+    target=None,
+    q_goal=None,
+    duration,
+    knots: int = 50,
+    cost: str = "hand",
+    v_max=None,
+    a_max=None,
+    j_max=None,
+    seed=None,
+    q_end_guess=None,
+    solver: str | None = None,
+    joint_weight: float = 1e-4,
+):
+    """Solve the transcription; returns (:class:`Solution`, info dict). Same arguments
+    as :func:`min_jerk` (``q_end_guess`` replaces the IK guess of the final configuration
+    when a target is given; the gap passes the rollout's own)."""
+    q0 = arm.check_q(q0, "q0")
+    if not arm.within_limits(q0, tol=1e-9):
+        raise InvalidInput("q0 is outside the joint limits; start from a configuration within them")
+    if (target is None) == (q_goal is None):
+        raise InvalidInput("give exactly one of target= (hand position or pose) and q_goal= (configuration)")
+    if cost not in _COSTS:
+        raise InvalidInput(f"cost must be 'hand' or 'joint', got {cost!r}")
+    if not isinstance(knots, (int, np.integer)) or isinstance(knots, bool) or knots < 4:
+        raise InvalidInput(f"knots must be an integer ≥ 4, got {knots!r}")
+    if not (isinstance(duration, (int, float, np.floating)) and np.isfinite(duration) and duration > 0):
+        raise InvalidInput(f"duration must be a positive number of seconds, got {duration!r}")
+    if not (np.isfinite(joint_weight) and joint_weight > 0):
+        raise InvalidInput(f"joint_weight must be positive [m²/rad²], got {joint_weight!r}")
+    duration = float(duration)
+    n = arm.n
+    v_max, a_max, j_max = (_limit(v, n, k) for v, k in ((v_max, "v_max"), (a_max, "a_max"), (j_max, "j_max")))
+    kind = "q"
+    if q_goal is not None:
+        q_goal = arm.check_q(q_goal, "q_goal")
+        if not arm.within_limits(q_goal, tol=1e-9):
+            raise InvalidInput("q_goal is outside the joint limits")
+    else:
+        target, kind = _target(target)
+    if solver is None:
+        solver = "osqp" if cost == "joint" else "ipopt"
+    if solver not in ("osqp", "ipopt"):
+        raise InvalidInput(f"solver must be 'osqp' (joint cost) or 'ipopt', got {solver!r}")
+    if solver == "osqp" and cost == "hand":
+        raise InvalidInput("the hand cost is not quadratic in the joints: use solver='ipopt'")
+    if seed is not None and not isinstance(seed, Trajectory):
+        raise InvalidInput(f"seed must be a planner.Trajectory, got {type(seed).__name__}")
+    if seed is not None and (seed.n != n or len(seed) < 2):
+        raise InvalidInput(f"seed must have {n} joints and at least two samples")
+
+    layout = Layout(n, int(knots))
+    info = {"cost_kind": cost, "knots": layout.knots, "duration": duration, "target_kind": kind}
+    if kind != "q" and (solver == "osqp" or seed is None):
+        q_end = q_end_guess
+        if q_end is None:
+            from planner.ik import solve_numeric
+
+            q_end = solve_numeric(arm, target, q0)
+        if solver == "osqp":
+            # min 720‖Δq‖²/T⁵ over the configurations reaching the target is the nearest one:
+            # with inactive bounds this fixed end is the optimum of the free-end problem.
+            q_goal, kind = np.asarray(q_end, dtype=float), "q"
+            info["q_goal_from"] = "ik"
+    lb, ub = bounds(layout, arm, q0, q_goal if kind == "q" else None, duration, v_max, a_max, j_max)
+    if seed is not None:
+        x0 = resample_guess(layout, seed)
+    else:
+        x0 = quintic_guess(layout, q0, q_goal if kind == "q" else q_end)
+
+    if solver == "osqp":
+        qp, build = joint_qp(layout)
+        x, mult, record = qp.solve(lb, ub)
+        f_opt = float(layout.h * np.sum(x[layout.block("u")] ** 2))
+    else:
+        nlp, build = hand_nlp(arm, layout, cost, kind)
+        p = nlp.parameters(joint_weight, None if kind == "q" else target)
+        f_seed, viol_seed = nlp.evaluate(x0, p)
+        seed_feasible = (
+            seed is not None and viol_seed <= 1e-8 and np.all((x0 >= lb - 1e-9) & (x0 <= ub + 1e-9))
+        )
+        x, mult, record = nlp.solve(lb, ub, p, x0)
+        f_opt, _ = nlp.evaluate(x, p)
+        if seed_feasible:
+            info["seed_cost"] = f_seed / duration**5
+            if f_opt > f_seed * (1 + 1e-9) + 1e-12:
+                raise NotConverged(
+                    f"IPOPT ended at a cost {f_opt / duration**5:.6g} above the feasible seed's "
+                    f"{f_seed / duration**5:.6g}; the seed is the better answer",
+                    status="worse_than_seed",
+                    solver="ipopt",
+                )
+        if cost == "hand":
+            info["hand_jerk"] = float(nlp.hand_cost(x)) / duration**5
+        info["joint_weight"] = joint_weight
+    record["build_time"] = build
+    info.update(record)
+    sol = Solution.from_normalized(layout, x, duration)
+    info["cost"] = f_opt / duration**5
+    info["joint_jerk"] = sol.joint_cost
+    info["multipliers"] = {
+        name: np.asarray(mult[layout.block(b)]).reshape(-1, n).tolist()
+        for name, b in (("q", "q"), ("qd", "dq"), ("qdd", "ddq"), ("jerk", "u"))
+    }
+    if target is not None:
+        goal = target if target.shape == (3,) else target[:3, 3]
+        info["target_error"] = float(np.linalg.norm(arm.position(sol.q[-1]) - goal))
+    return sol, info
+
+
+def min_jerk(
+    arm,
+    q0,
+    *,
+    target=None,
+    q_goal=None,
+    duration,
+    knots: int = 50,
+    cost: str = "hand",
+    v_max=None,
+    a_max=None,
+    j_max=None,
+    seed=None,
+    solver: str | None = None,
+    joint_weight: float = 1e-4,
+    dt: float | None = None,
+) -> Trajectory:
+    """Minimum-jerk rest-to-rest trajectory from q0 (module docstring for the problem).
+
+    Parameters
+    ----------
+    arm : Arm
+    q0 : array (n,)
+        Start configuration [rad], within the joint limits (at rest).
+    target : array (3,) or (4, 4), optional
+        Final hand position [m] or pose. Exactly one of ``target`` and ``q_goal``.
+    q_goal : array (n,), optional
+        Final configuration [rad].
+    duration : float
+        T [s].
+    knots : int
+        K ≥ 4 knots, K − 1 intervals of constant jerk.
+    cost : ``"hand"`` or ``"joint"``
+        ∫‖x⃛‖² dt + w ∫‖q⃛‖² dt (hand), or ∫‖q⃛‖² dt (joint).
+    v_max, a_max, j_max : float or array (n,), optional
+        Bounds on |q̇| [rad/s] and |q̈| [rad/s²] (at the knots; q̈ is piecewise linear, so
+        everywhere) and |q⃛| [rad/s³]. Joint position limits always hold at the knots.
+    seed : Trajectory, optional
+        Initial guess, its time axis stretched onto [0, T] and resampled on the knots
+        (e.g. a VITE rollout). Without one: the joint quintic to q_goal, or to the
+        in-limit IK solution nearest q0 (:func:`planner.ik.solve_numeric`; for ARMAR and a
+        pose the closed form's :meth:`~planner.ik.ArmarIK.nearest`).
+    solver : ``"osqp"`` or ``"ipopt"``, optional
+        Default: OSQP for the joint cost (a convex QP), IPOPT for the hand cost. With
+        the joint cost and a target, OSQP fixes the final configuration to that nearest
+        IK solution — the exact optimum while the bounds are inactive, since
+        720‖Δq‖²/T⁵ is smallest at the nearest configuration — and IPOPT leaves it free
+        on the target manifold.
+    joint_weight : float
+        w [m²/rad²] of the joint regularization of the hand cost (default 1e-4: the
+        null-space motion, which the hand does not see, is the smoothest one).
+    dt : float, optional
+        Return samples every ≈ dt [s] of the exact piecewise cubic (T/round(T/dt)).
+        Default: the knots, with ``extras["jerk"]`` the jerk of the interval that starts there.
+
+    Returns
+    -------
+    Trajectory
+        ``info``: solver, status, iterations, solve_time and build_time [s] (build is 0
+        when the cached solver was reused), cost (the minimized objective, physical
+        units: rad²/s⁵ or m²/s⁵), joint_jerk, hand_jerk (hand cost: ∫‖x⃛‖² dt by the
+        midpoint rule), target_error [m], seed_cost (when the seed is feasible), and
+        multipliers {"q", "qd", "qdd": (K, n), "jerk": (K − 1, n)} of the variable bounds
+        (normalized problem; > 0 at an active upper bound, < 0 at a lower one; the fixed
+        start, rest and end show up as nonzero too).
+
+    A feasible seed is never improved into something worse: a seed that satisfies the
+    transcription (e.g. another ``min_jerk`` result on the same knots, ``dt=None``) has
+    cost ≥ the returned one. The QP is convex (its optimum is global); IPOPT's answer
+    is compared with the seed's cost and :class:`NotConverged` is raised if worse.
+
+    Raises
+    ------
+    InvalidInput
+        Bad shapes, q0 or q_goal out of limits, both or neither of target / q_goal, a
+        hand cost with solver="osqp", non-positive bounds.
+    Unreachable
+        No in-limit configuration reaches the target (from the IK seed).
+    InfeasibleProblem
+        The bounds cannot hold (e.g. a duration too short for v_max); ``status`` is the solver's.
+    NotConverged
+        The solver stopped without an accepted solution.
+    """
+    sol, info = solve(
+        arm,
+        q0,
+        target=target,
+        q_goal=q_goal,
+        duration=duration,
+        knots=knots,
+        cost=cost,
+        v_max=v_max,
+        a_max=a_max,
+        j_max=j_max,
+        seed=seed,
+        solver=solver,
+        joint_weight=joint_weight,
+    )
+    if dt is None:
+        t = sol.times
+        q, qd, qdd = sol.q, sol.qd, sol.qdd
+        jerk = np.vstack([sol.jerk, sol.jerk[-1:]])
+        return Trajectory(t, q, qd=qd, qdd=qdd, arm=arm, info=info, extras={"jerk": jerk})
+    dt = float(as_matrix(dt, (), "dt"))
+    if not dt > 0:
+        raise InvalidInput(f"dt must be positive [s], got {dt}")
+    t = np.linspace(0.0, sol.duration, max(int(round(sol.duration / dt)), 1) + 1)
+    q, qd, qdd, jerk = sol.sample(t)
+    return Trajectory(t, q, qd=qd, qdd=qdd, arm=arm, info=info, extras={"jerk": jerk})
