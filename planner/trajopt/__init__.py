@@ -1,4 +1,4 @@
-"""Minimum-jerk trajectory optimization (CasADi transcription, OSQP and IPOPT) and the
+"""Minimum-jerk trajectory optimization (CasADi transcription, active-set QPs and IPOPT) and the
 optimality gap of a trajectory against it."""
 
 from planner.trajopt.gap import optimality_gap

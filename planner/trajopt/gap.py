@@ -9,7 +9,7 @@ Both J are computed by the same metric on the same sample times: opt is the exac
 piecewise cubic of the transcription evaluated at ``traj.t``, so the finite-difference
 rule and the rest padding treat both alike. gap ≥ 0 up to the solver tolerance and the
 transcription's discretization (the joint regularization w raises J(opt) by at most
-w ∫‖q⃛‖² dt). A weaker w lets the null-space motion grow until the midpoint rule of the
+w ∫‖q⃛‖² dt). A weaker w lets the null-space motion grow until the Gauss rule of the
 hand cost is fooled; the gap checks that the optimum's metric agrees with the
 transcription's own value within 10 % and raises NotConverged otherwise.
 """
@@ -80,7 +80,7 @@ def optimality_gap(
     if abs(J_opt / info["hand_jerk"] - 1.0) > 0.1:
         raise NotConverged(
             f"the optimum's hand jerk on traj's samples ({J_opt:.4g}) disagrees with the "
-            f"transcription's midpoint rule ({info['hand_jerk']:.4g}): the knots are too coarse "
+            f"transcription's Gauss rule ({info['hand_jerk']:.4g}): the knots are too coarse "
             "for this motion; use more knots or a larger joint_weight",
             status="quadrature_mismatch",
             solver="ipopt",

@@ -20,7 +20,7 @@ from planner._checks import as_matrix, as_pose, as_vector
 from planner.errors import InvalidInput, NotConverged
 from planner.trajectory import Trajectory
 from planner.trajopt.nlp import hand_nlp
-from planner.trajopt.qp import joint_qp
+from planner.trajopt.qp import qp_solvers, solve_joint_qp
 from planner.trajopt.transcription import Layout, Solution, bounds, quintic_guess, resample_guess
 
 __all__ = ["min_jerk", "solve"]
@@ -89,11 +89,12 @@ def solve(
     else:
         target, kind = _target(target)
     if solver is None:
-        solver = "osqp" if cost == "joint" else "ipopt"
-    if solver not in ("osqp", "ipopt"):
-        raise InvalidInput(f"solver must be 'osqp' (joint cost) or 'ipopt', got {solver!r}")
-    if solver == "osqp" and cost == "hand":
+        solver = "qp" if cost == "joint" else "ipopt"
+    if solver != "ipopt" and cost == "hand":
         raise InvalidInput("the hand cost is not quadratic in the joints: use solver='ipopt'")
+    if solver not in ("ipopt", "qp", *qp_solvers()):
+        raise InvalidInput(f"solver must be 'ipopt', 'qp' or a QP solver of {qp_solvers()}, got {solver!r}")
+    qp_solver = None if solver in ("qp", "ipopt") else solver
     if seed is not None and not isinstance(seed, Trajectory):
         raise InvalidInput(f"seed must be a planner.Trajectory, got {type(seed).__name__}")
     if seed is not None and (seed.n != n or len(seed) < 2):
@@ -101,13 +102,13 @@ def solve(
 
     layout = Layout(n, int(knots))
     info = {"cost_kind": cost, "knots": layout.knots, "duration": duration, "target_kind": kind}
-    if kind != "q" and (solver == "osqp" or seed is None):
+    if kind != "q" and (solver != "ipopt" or seed is None):
         q_end = q_end_guess
         if q_end is None:
             from planner.ik import solve_numeric
 
             q_end = solve_numeric(arm, target, q0)
-        if solver == "osqp":
+        if solver != "ipopt":
             # min 720‖Δq‖²/T⁵ over the configurations reaching the target is the nearest one:
             # with inactive bounds this fixed end is the optimum of the free-end problem.
             q_goal, kind = np.asarray(q_end, dtype=float), "q"
@@ -118,9 +119,9 @@ def solve(
     else:
         x0 = quintic_guess(layout, q0, q_goal if kind == "q" else q_end)
 
-    if solver == "osqp":
-        qp, build = joint_qp(layout)
-        x, mult, record = qp.solve(lb, ub)
+    if solver != "ipopt":
+        build = 0.0
+        x, mult, record = solve_joint_qp(layout, lb, ub, solver=qp_solver)
         f_opt = float(layout.h * np.sum(x[layout.block("u")] ** 2))
     else:
         nlp, build = hand_nlp(arm, layout, cost, kind)
@@ -200,9 +201,10 @@ def min_jerk(
         (e.g. a VITE rollout). Without one: the joint quintic to q_goal, or to the
         in-limit IK solution nearest q0 (:func:`planner.ik.solve_numeric`; for ARMAR and a
         pose the closed form's :meth:`~planner.ik.ArmarIK.nearest`).
-    solver : ``"osqp"`` or ``"ipopt"``, optional
-        Default: OSQP for the joint cost (a convex QP), IPOPT for the hand cost. With
-        the joint cost and a target, OSQP fixes the final configuration to that nearest
+    solver : ``"qp"``, a qpsolvers backend (``"daqp"``, ``"quadprog"``, ``"osqp"``), or ``"ipopt"``
+        Default: ``"qp"`` for the joint cost (convex QPs, one per joint, first available
+        of DAQP, quadprog, OSQP; :mod:`planner.trajopt.qp`), IPOPT for the hand cost. With
+        the joint cost and a target, the QP fixes the final configuration to that nearest
         IK solution — the exact optimum while the bounds are inactive, since
         720‖Δq‖²/T⁵ is smallest at the nearest configuration — and IPOPT leaves it free
         on the target manifold.
@@ -219,7 +221,7 @@ def min_jerk(
         ``info``: solver, status, iterations, solve_time and build_time [s] (build is 0
         when the cached solver was reused), cost (the minimized objective, physical
         units: rad²/s⁵ or m²/s⁵), joint_jerk, hand_jerk (hand cost: ∫‖x⃛‖² dt by the
-        midpoint rule), target_error [m], seed_cost (when the seed is feasible), and
+        Gauss rule), target_error [m], seed_cost (when the seed is feasible), and
         multipliers {"q", "qd", "qdd": (K, n), "jerk": (K − 1, n)} of the variable bounds
         (normalized problem; > 0 at an active upper bound, < 0 at a lower one; the fixed
         start, rest and end show up as nonzero too).
@@ -233,7 +235,7 @@ def min_jerk(
     ------
     InvalidInput
         Bad shapes, q0 or q_goal out of limits, both or neither of target / q_goal, a
-        hand cost with solver="osqp", non-positive bounds.
+        hand cost with a QP solver, non-positive bounds.
     Unreachable
         No in-limit configuration reaches the target (from the IK seed).
     InfeasibleProblem

@@ -5,12 +5,14 @@ time s = t/T, knot states, constant jerk u_k per interval). Costs, normalized (t
 physical value is T⁻⁵ times it):
 
 * ``"joint"``:  h_s Σ_k ‖u_k‖²                                  (= T⁵ ∫ ‖q⃛‖² dt exactly);
-* ``"hand"``:   h_s Σ_k ‖x'''(s_k + h_s/2)‖² + w h_s Σ_k ‖u_k‖², the midpoint rule for
-  T⁵ ∫ ‖x⃛‖² dt plus the joint regularization w ∫ ‖q⃛‖² dt (w in m²/rad², a parameter),
-  which fixes the null-space motion the hand cost does not see.
+* ``"hand"``:   Σ_k Σ_{i=1,2} (h_s/2) ‖x'''(s_k + τ_i)‖² + w h_s Σ_k ‖u_k‖², the 2-point
+  Gauss rule (τ_i = h_s (1/2 ∓ √3/6)) for T⁵ ∫ ‖x⃛‖² dt, plus the joint regularization
+  w ∫ ‖q⃛‖² dt (w in m²/rad², a parameter), which fixes the null-space motion the hand
+  cost does not see. A 1-point midpoint rule was exploited: at 16 knots IPOPT found
+  null-space motions with 80× the joint jerk whose hand jerk the midpoints miss.
 
 The hand jerk is exact for the piecewise-cubic q(s): with the interval's polynomial
-state at the midpoint (q, q', q''), and x(ε) = p(q + q'ε + q''ε²/2 + uε³/6) through
+state at the Gauss node (q, q', q''), and x(ε) = p(q + q'ε + q''ε²/2 + uε³/6) through
 ``arm.fk_symbolic``, x''' = d³x/dε³ at ε = 0 (CasADi forward differentiation).
 
 Terminal conditions: ``"q"`` (final configuration fixed by bounds, no constraint),
@@ -43,7 +45,7 @@ _IPOPT = {
     "ipopt.mu_strategy": "adaptive",
 }
 _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-_INFEASIBLE = ("Infeasible_Problem_Detected",)
+_INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed")
 
 
 def _hand_jerk_function(arm):
@@ -90,16 +92,18 @@ class HandNLP:
                 ubg += [np.zeros(3), np.full(1, np.inf)]
         f = h * ca.sumsqr(U)
         if cost == "hand":
-            tau = 0.5 * h
-            mid = (
-                Q[:, :-1] + V[:, :-1] * tau + A[:, :-1] * tau**2 / 2 + U * tau**3 / 6,
-                V[:, :-1] + A[:, :-1] * tau + U * tau**2 / 2,
-                A[:, :-1] + U * tau,
-                U,
-            )
-            jerk = _hand_jerk_function(arm).map(N)(*mid)
-            self.hand_cost = ca.Function("hand_cost", [ca.veccat(Q, V, A, U)], [h * ca.sumsqr(jerk)])
-            f = h * ca.sumsqr(jerk) + w * f
+            hand_jerk = _hand_jerk_function(arm).map(N)
+            J_hand = 0
+            for tau in h * (0.5 + np.array([-1.0, 1.0]) * np.sqrt(3.0) / 6.0):  # 2-point Gauss
+                jerk = hand_jerk(
+                    Q[:, :-1] + V[:, :-1] * tau + A[:, :-1] * tau**2 / 2 + U * tau**3 / 6,
+                    V[:, :-1] + A[:, :-1] * tau + U * tau**2 / 2,
+                    A[:, :-1] + U * tau,
+                    U,
+                )
+                J_hand += 0.5 * h * ca.sumsqr(jerk)
+            self.hand_cost = ca.Function("hand_cost", [ca.veccat(Q, V, A, U)], [J_hand])
+            f = J_hand + w * f
         x = ca.veccat(Q, V, A, U)
         G = ca.veccat(*g)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
@@ -133,8 +137,8 @@ class HandNLP:
         x = np.asarray(res["x"]).ravel()
         if status in _INFEASIBLE:
             raise InfeasibleProblem(
-                f"IPOPT found the trajectory problem infeasible ({status}): the target, limits "
-                "and bounds cannot all hold; lengthen the duration or relax the bounds",
+                f"IPOPT found no feasible trajectory ({status}): the target, limits and bounds "
+                "cannot all hold (at least near the guess); lengthen the duration or relax the bounds",
                 status=status,
                 solver="ipopt",
             )

@@ -1,16 +1,22 @@
-"""The joint-cost problem as a sparse convex QP, solved by OSQP.
+"""The joint-cost problem as convex QPs, one per joint, solved by an active-set QP solver.
 
-With cost ∫ ‖q⃛‖² dt and linear constraints (the triple-integrator dynamics of
-:mod:`planner.trajopt.transcription`, rest at both ends, a fixed final configuration,
-box bounds on q, q̇, q̈, q⃛), the transcription is the QP
+With cost ∫ ‖q⃛‖² dt = Σ_j ∫ q⃛_j² dt and per-joint constraints (triple integrator of
+:mod:`planner.trajopt.transcription`, rest at both ends, q(T) = q_goal, box bounds on
+q, q̇, q̈, q⃛), the transcription separates into n independent QPs. Each is condensed
+onto its normalized jerks u ∈ R^{K−1} (the start state q0, 0, 0 substituted):
 
-    minimize   ½ xᵀ P x,    P = 2 h_s I on the jerk block (objective h_s Σ ‖u_k‖²)
-    subject to D x = 0      (3 n (K − 1) dynamics rows)
-               lb ≤ x ≤ ub  (identity rows: fixed ends, limits)
+    q_k = q0 + G_q[k] u,   q'_k = G_v[k] u,   q''_k = G_a[k] u       (exact propagation)
 
-whose matrices depend on (n, K) only: one OSQP workspace is set up per (n, K) and
-reused; q0, the goal and the duration change only (lb, ub). Its optimum is global, so
-it is never worse than a feasible seed.
+    minimize    h_s ‖u‖²                               (P = 2 h_s I: well conditioned)
+    subject to  G_q[K−1] u = q_goal − q0,  G_v[K−1] u = 0,  G_a[K−1] u = 0
+                lower − q0 ≤ G_q[k] u ≤ upper − q0,  |G_v[k] u| ≤ v_max T,
+                |G_a[k] u| ≤ a_max T²   (k = 1 … K−2),   |u| ≤ j_max T³.
+
+The optimum of a convex QP is global, so never worse than a feasible seed. The dense
+active-set solvers (DAQP, quadprog through qpsolvers) solve it to machine precision in
+about a millisecond per joint; the sparse ADMM of OSQP on the uncondensed
+transcription needed 10⁴ iterations and stayed ~1e-4 rad off when bounds were active
+(the triple integrator's conditioning grows like K⁶), so it is offered, not default.
 """
 
 from __future__ import annotations
@@ -18,119 +24,129 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import scipy.sparse as sp
 
-from planner.errors import InfeasibleProblem, NotConverged
+from planner.errors import InfeasibleProblem, InvalidInput, NotConverged
 from planner.trajopt.transcription import Layout
 
-__all__ = ["JointQP", "dynamics_matrix", "joint_qp"]
+__all__ = ["propagation", "solve_joint_qp", "qp_solvers"]
 
-_SETTINGS = dict(
-    verbose=False,
-    eps_abs=1e-7,
-    eps_rel=1e-7,
-    eps_prim_inf=1e-7,
-    eps_dual_inf=1e-7,
-    polishing=True,
-    max_iter=40000,
-    adaptive_rho=True,
-)
+_PREFERRED = ("daqp", "quadprog", "osqp")
 
 
-def dynamics_matrix(layout: Layout) -> sp.csc_matrix:
-    """D (3 n (K − 1), size) with D x = 0 ⇔ the exact triple-integrator steps (module
-    docstring of :mod:`planner.trajopt.transcription`)."""
-    n, K, N, h = layout.n, layout.knots, layout.intervals, layout.h
-    In = sp.identity(n, format="csr")
-    S0 = sp.eye(N, K, 0, format="csr")
-    S1 = sp.eye(N, K, 1, format="csr")
-    E, P0 = sp.kron(S1 - S0, In), sp.kron(S0, In)
-    Iu, Z = sp.identity(n * N), sp.csr_matrix((n * N, n * K))
-    return sp.bmat(
-        [
-            [E, -h * P0, -(h**2) / 2 * P0, -(h**3) / 6 * Iu],
-            [Z, E, -h * P0, -(h**2) / 2 * Iu],
-            [Z, Z, E, -h * Iu],
-        ],
-        format="csc",
-    )
+def qp_solvers() -> list[str]:
+    """The qpsolvers backends usable here, preferred first."""
+    import qpsolvers
+
+    return [s for s in _PREFERRED if s in qpsolvers.available_solvers]
 
 
-class JointQP:
-    """An OSQP workspace for the joint-cost QP of one (n, K)."""
+_PROPAGATION: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
-    def __init__(self, layout: Layout):
-        import osqp
 
-        self.layout = layout
-        D = dynamics_matrix(layout)
-        self.m_dyn = D.shape[0]
-        size = layout.size
-        diag = np.zeros(size)
-        diag[layout.block("u")] = 2.0 * layout.h
-        self.P = sp.diags(diag, format="csc")
-        self.A = sp.vstack([D, sp.identity(size)], format="csc")
-        self.zero = np.zeros(self.m_dyn)
-        self.solver = osqp.OSQP()
-        self.solver.setup(
-            sp.triu(self.P, format="csc"),
-            np.zeros(size),
-            self.A,
-            np.concatenate([self.zero, -np.ones(size)]),
-            np.concatenate([self.zero, np.ones(size)]),
-            **_SETTINGS,
-        )
+def propagation(knots: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(G_q, G_v, G_a), each (K, K − 1): the knot states' linear dependence on the jerks
+    from rest, by the exact zero-order-hold steps (cached per K)."""
+    if knots not in _PROPAGATION:
+        N, h = knots - 1, 1.0 / (knots - 1)
+        Gq, Gv, Ga = (np.zeros((knots, N)) for _ in range(3))
+        for k in range(N):
+            e = np.zeros(N)
+            e[k] = 1.0
+            Gq[k + 1] = Gq[k] + h * Gv[k] + h**2 / 2 * Ga[k] + h**3 / 6 * e
+            Gv[k + 1] = Gv[k] + h * Ga[k] + h**2 / 2 * e
+            Ga[k + 1] = Ga[k] + h * e
+        _PROPAGATION[knots] = (Gq, Gv, Ga)
+    return _PROPAGATION[knots]
 
-    def solve(self, lb: np.ndarray, ub: np.ndarray, x0: np.ndarray | None = None):
-        """Solve for bounds (lb, ub); returns (x, bound multipliers (size,), record).
 
-        Multipliers are OSQP's duals of the identity rows: > 0 where the upper bound
-        is active, < 0 at the lower bound, 0 where inactive. Raises
-        :class:`InfeasibleProblem` or :class:`NotConverged` with OSQP's status.
-        """
-        import osqp
+def _rows(Gq, Gv, Ga, q0j, lo, hi, vb, ab):
+    """Inequalities G u ≤ b of one joint, each row scaled to unit norm, and their labels
+    (block, knot, sign) for the multipliers."""
+    inner = slice(1, Gq.shape[0] - 1)
+    G, b, labels = [], [], []
+    for block, M, low, high in (("q", Gq, lo - q0j, hi - q0j), ("qd", Gv, -vb, vb), ("qdd", Ga, -ab, ab)):
+        if not np.isfinite(high):
+            continue
+        rows = M[inner]
+        norm = np.linalg.norm(rows, axis=1)
+        G += [rows / norm[:, None], -rows / norm[:, None]]
+        b += [high / norm, -low / norm]
+        ks = np.arange(1, M.shape[0] - 1)
+        labels += [(block, k, 1.0, s) for k, s in zip(ks, 1.0 / norm, strict=True)]
+        labels += [(block, k, -1.0, s) for k, s in zip(ks, 1.0 / norm, strict=True)]
+    return np.vstack(G), np.concatenate(b), labels
 
-        lb = np.where(np.isfinite(lb), lb, -osqp.constant("OSQP_INFTY"))
-        ub = np.where(np.isfinite(ub), ub, osqp.constant("OSQP_INFTY"))
-        self.solver.update(l=np.concatenate([self.zero, lb]), u=np.concatenate([self.zero, ub]))
-        if x0 is not None:
-            self.solver.warm_start(x=x0)
+
+def _infeasible(G, b, A, c, lb, ub) -> bool:
+    """Whether {G u ≤ b, A u = c, lb ≤ u ≤ ub} is empty (HiGHS LP with a zero cost)."""
+    from scipy.optimize import linprog
+
+    bounds = list(zip(lb, ub, strict=True)) if lb is not None else (None, None)
+    res = linprog(np.zeros(A.shape[1]), A_ub=G, b_ub=b, A_eq=A, b_eq=c, bounds=bounds, method="highs")
+    return res.status == 2
+
+
+def solve_joint_qp(layout: Layout, lb: np.ndarray, ub: np.ndarray, *, solver: str | None = None):
+    """Solve the n joint QPs for the variable bounds (lb, ub) of
+    :func:`planner.trajopt.transcription.bounds` (which hold q0, q_goal, the scaled
+    limits). Returns (x normalized variables, bound multipliers (size,), record).
+
+    Multipliers are those of the inequality rows, rescaled to the unscaled rows, signed
+    (> 0 upper active, < 0 lower); at the last knot the end-condition multipliers, at
+    the first 0 (q0 is substituted). Raises :class:`InfeasibleProblem` when the
+    constraints are empty, :class:`NotConverged` when the solver fails otherwise.
+    """
+    from qpsolvers import Problem, solve_problem
+
+    usable = qp_solvers()
+    if solver is None:
+        if not usable:
+            raise InvalidInput("no QP solver found: pip install daqp (or quadprog, osqp)")
+        solver = usable[0]
+    elif solver not in usable:
+        raise InvalidInput(f"QP solver {solver!r} is not available; use one of {usable}")
+    n, K, N = layout.n, layout.knots, layout.intervals
+    Gq, Gv, Ga = propagation(K)
+    LB, UB = (np.stack([v[layout.block(b)].reshape(-1, n) for b in ("q", "dq", "ddq")]) for v in (lb, ub))
+    jb = ub[layout.block("u")].reshape(-1, n)[0]
+    A = np.vstack([Gq[-1], Gv[-1], Ga[-1]])
+    U = np.zeros((N, n))
+    mult = np.zeros((4, K, n))
+    iterations, elapsed = 0, 0.0
+    for j in range(n):
+        q0j = LB[0, 0, j]
+        G, b, labels = _rows(Gq, Gv, Ga, q0j, LB[0, 1, j], UB[0, 1, j], UB[1, 1, j], UB[2, 1, j])
+        c = np.array([LB[0, -1, j] - q0j, 0.0, 0.0])
+        box = (np.full(N, -jb[j]), np.full(N, jb[j])) if np.isfinite(jb[j]) else (None, None)
+        problem = Problem(2.0 * layout.h * np.eye(N), np.zeros(N), G, b, A, c, *box)
         start = time.perf_counter()
-        res = self.solver.solve()
-        elapsed = time.perf_counter() - start
-        status = res.info.status
-        if res.info.status_val in (3, 4):  # primal infeasible (inaccurate)
-            raise InfeasibleProblem(
-                f"the joint-cost QP is infeasible (OSQP: {status}): the bounds cannot all hold; "
-                "lengthen the duration or relax v_max / a_max / j_max",
-                status=status,
-                solver="osqp",
-            )
-        if res.info.status_val != 1:
+        sol = solve_problem(problem, solver=solver)
+        elapsed += time.perf_counter() - start
+        if not sol.found or sol.x is None:
+            if _infeasible(G, b, A, c, *box):
+                raise InfeasibleProblem(
+                    f"the joint-cost QP of joint {j} is infeasible: its limits and bounds cannot all "
+                    "hold over this duration; lengthen the duration or relax v_max / a_max / j_max",
+                    status="infeasible",
+                    solver=solver,
+                )
             raise NotConverged(
-                f"OSQP did not solve the joint-cost QP (status {status!r} after {res.info.iter} "
-                "iterations); try more knots or looser bounds",
-                status=status,
-                solver="osqp",
+                f"{solver} did not solve the joint-cost QP of joint {j}; try another solver= "
+                f"({usable}) or more knots",
+                status="not_found",
+                solver=solver,
             )
-        record = {
-            "solver": "osqp",
-            "status": status,
-            "iterations": int(res.info.iter),
-            "solve_time": elapsed,
-            "polished": bool(res.info.status_polish == 1),
-        }
-        return np.asarray(res.x), np.asarray(res.y[self.m_dyn :]), record
-
-
-_CACHE: dict[tuple[int, int], JointQP] = {}
-
-
-def joint_qp(layout: Layout) -> tuple[JointQP, float]:
-    """The cached workspace for ``layout`` and the time [s] spent building it now (0 if cached)."""
-    key = (layout.n, layout.knots)
-    if key in _CACHE:
-        return _CACHE[key], 0.0
-    start = time.perf_counter()
-    _CACHE[key] = JointQP(layout)
-    return _CACHE[key], time.perf_counter() - start
+        U[:, j] = sol.x
+        iterations += int(sol.extras.get("iter", 0)) if isinstance(sol.extras, dict) else 0
+        if sol.z is not None:
+            for (block, k, sign, scale), z in zip(labels, sol.z, strict=True):
+                mult[("q", "qd", "qdd").index(block), k, j] += sign * scale * z
+        if sol.y is not None:
+            mult[:3, -1, j] = sol.y
+        if sol.z_box is not None and sol.z_box.size == N:
+            mult[3, :N, j] = sol.z_box
+    Q = LB[0, 0][None, :] + Gq @ U
+    x = layout.stack(Q, Gv @ U, Ga @ U, U)
+    multipliers = np.concatenate([mult[0].ravel(), mult[1].ravel(), mult[2].ravel(), mult[3, :N].ravel()])
+    record = {"solver": solver, "status": "solved", "iterations": iterations, "solve_time": elapsed}
+    return x, multipliers, record

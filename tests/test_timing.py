@@ -1,0 +1,78 @@
+"""TOPP-RA retiming: time-optimal trapezoids and triangles, limits verified on samples."""
+
+import numpy as np
+import pytest
+
+import planner as pl
+from planner.errors import InvalidInput
+from planner.timing import retime
+
+
+@pytest.mark.parametrize(
+    ("L", "v", "a", "expected"),
+    [
+        (1.0, 1.0, 2.0, 1.0 / 1.0 + 1.0 / 2.0),  # trapezoid L/v + v/a (cruise reached: L > v²/a)
+        (0.3, 1.0, 2.0, 2.0 * np.sqrt(0.3 / 2.0)),  # triangle 2√(L/a) (L < v²/a)
+        (2.0, 0.5, 0.4, 2.0 / 0.5 + 0.5 / 0.4),
+    ],
+)
+def test_one_joint_straight_path_is_bang_bang(L, v, a, expected):
+    timed = retime(np.array([[0.0], [L]]), v_max=v, a_max=a)
+    assert timed.info["duration"] == pytest.approx(expected, rel=0.01)
+    assert timed.duration == pytest.approx(timed.info["duration"], abs=1e-9)
+    assert np.max(np.abs(timed.qd)) <= v * 1.005
+    assert np.max(np.abs(timed.qdd)) <= a * 1.005
+    assert timed.q[0, 0] == 0.0 and timed.q[-1, 0] == pytest.approx(L, abs=1e-9)
+
+
+def test_multi_joint_path_respects_every_joint_limit():
+    rng = np.random.default_rng(7)
+    W = np.cumsum(rng.normal(scale=0.3, size=(10, 7)), axis=0)
+    v_max = rng.uniform(0.5, 2.0, 7)
+    a_max = rng.uniform(1.0, 5.0, 7)
+    timed = retime(W, v_max=v_max, a_max=a_max, dt=1e-3)
+    # finite differences of the samples, independent of toppra's derivatives
+    qd_fd = np.diff(timed.q, axis=0) / np.diff(timed.t)[:, None]
+    qdd_fd = np.diff(qd_fd, axis=0) / np.diff(timed.t)[1:, None]
+    assert np.all(np.max(np.abs(qd_fd), axis=0) <= v_max * 1.005)
+    assert np.all(np.max(np.abs(qdd_fd), axis=0) <= a_max * 1.01)
+    assert np.all(np.max(np.abs(timed.qd), axis=0) <= v_max * 1.005)
+    assert np.all(np.max(np.abs(timed.qdd), axis=0) <= a_max * 1.005)
+    # time-optimal: some joint presses on its velocity or acceleration limit
+    assert max(timed.info["velocity_ratio"], timed.info["acceleration_ratio"]) > 0.99
+    # the path passes through every waypoint
+    for w in W:
+        assert np.min(np.linalg.norm(timed.q - w, axis=1)) < 2e-3
+    assert np.allclose(timed.qd[[0, -1]], 0.0, atol=1e-6)
+    assert timed.info["peak_jerk"] == pytest.approx(
+        np.max(np.abs(np.diff(timed.qdd, axis=0)) / 1e-3), rel=0.01
+    )
+    steps = np.diff(timed.t)
+    assert np.allclose(steps, steps[0]) and steps[0] == pytest.approx(1e-3, rel=1e-3)
+
+
+def test_trajectory_input_and_hand_positions():
+    arm = pl.robots.hoap2()
+    q0, q1 = np.array([0.3, 0.2, 0.1, 0.8]), np.array([0.6, 0.1, 0.3, 1.2])
+    path = pl.Trajectory(np.linspace(0, 1, 5), np.linspace(q0, q1, 5))
+    timed = retime(path, v_max=1.0, a_max=2.0, arm=arm)
+    np.testing.assert_allclose(timed.x, arm.fk_batch(timed.q)[:, :3, 3])
+    L = np.max(np.abs(q1 - q0))  # straight in joint space: the largest joint sets the time
+    assert timed.info["duration"] == pytest.approx(2 * np.sqrt(L / 2.0) if L < 0.5 else L + 0.5, rel=0.01)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(path=np.zeros((1, 2)), v_max=1.0, a_max=1.0),
+        dict(path=np.zeros((4, 2)), v_max=1.0, a_max=1.0),
+        dict(path=np.array([[0.0], [1.0]]), v_max=0.0, a_max=1.0),
+        dict(path=np.array([[0.0], [1.0]]), v_max=1.0, a_max=[1.0, 2.0]),
+        dict(path=np.array([[0.0], [np.nan]]), v_max=1.0, a_max=1.0),
+        dict(path=np.array([[0.0], [1.0]]), v_max=1.0, a_max=1.0, dt=0.0),
+    ],
+)
+def test_bad_input(kwargs):
+    path = kwargs.pop("path")
+    with pytest.raises(InvalidInput):
+        retime(path, **kwargs)

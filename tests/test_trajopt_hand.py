@@ -1,0 +1,106 @@
+"""Hand-cost minimum jerk (IPOPT): straight quintic reach, pose targets, seeds, failures."""
+
+import numpy as np
+import pytest
+
+import planner as pl
+from planner.errors import InfeasibleProblem, NotConverged, Unreachable
+from planner.metrics import squared_jerk
+from planner.trajopt import min_jerk
+
+Q0 = np.array([0.2, 0.3, -0.5, 1.2, 1.0, 0.1, 0.0])
+DX = np.array([0.08, -0.05, 0.06])
+T = 1.0
+KNOTS = 16
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return pl.robots.armar7()
+
+
+@pytest.fixture(scope="module")
+def reach(arm):
+    target = arm.position(Q0) + DX
+    return target, min_jerk(arm, Q0, target=target, duration=T, knots=KNOTS, cost="hand", dt=0.005)
+
+
+def test_central_reach_is_a_straight_quintic_hand_path(arm, reach):
+    """Flash & Hogan: the free hand's minimum-jerk reach is x0 + Δx (10s³ − 15s⁴ + 6s⁵)."""
+    target, opt = reach
+    x0 = arm.position(Q0)
+    s = opt.t / T
+    ideal = x0 + np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, target - x0)
+    assert np.max(np.linalg.norm(opt.x - ideal, axis=1)) < 1e-3  # [m], on a 11 cm reach
+    assert pl.metrics.straightness(opt) < 1.001
+    J_ideal = 720 * np.sum(DX**2) / T**5
+    assert squared_jerk(opt, space="hand") == pytest.approx(J_ideal, rel=0.03)
+    assert opt.info["hand_jerk"] == pytest.approx(J_ideal, rel=0.03)
+    assert opt.info["target_error"] < 1e-8
+    np.testing.assert_allclose(opt.qd[[0, -1]], 0.0, atol=1e-9)
+    np.testing.assert_allclose(opt.qdd[[0, -1]], 0.0, atol=1e-9)
+    assert pl.metrics.limit_margin(opt, arm) >= -1e-9
+
+
+def test_hand_cost_beats_the_joint_cost_on_hand_jerk(arm, reach):
+    target, opt = reach
+    joint = min_jerk(arm, Q0, target=target, duration=T, knots=KNOTS, cost="joint", dt=0.005)
+    assert squared_jerk(opt, space="hand") < squared_jerk(joint, space="hand")
+    assert squared_jerk(joint, space="joint") < squared_jerk(opt, space="joint")
+
+
+def test_feasible_seed_is_never_made_worse(arm, reach):
+    """A joint-cost optimum on the same knots is feasible for the hand problem; the hand
+    optimum started there has no more hand jerk (checked by the independent metric)."""
+    target, _ = reach
+    seed = min_jerk(arm, Q0, target=target, duration=T, knots=KNOTS, cost="joint")
+    opt = min_jerk(arm, Q0, target=target, duration=T, knots=KNOTS, cost="hand", seed=seed)
+    assert "seed_cost" in opt.info
+    assert opt.info["cost"] <= opt.info["seed_cost"] * (1 + 1e-9)
+
+    def dense(**kwargs):
+        return min_jerk(arm, Q0, target=target, duration=T, knots=KNOTS, dt=0.005, **kwargs)
+
+    J_seed = squared_jerk(dense(cost="joint"), space="hand")
+    J_opt = squared_jerk(dense(cost="hand", seed=seed), space="hand")
+    assert J_opt <= J_seed
+
+
+def test_seed_of_another_duration_is_stretched(arm, reach):
+    target, opt = reach
+    slow = pl.Trajectory(opt.t * 2.0, opt.q, arm=arm)  # same path, twice as long
+    again = min_jerk(arm, Q0, target=target, duration=T, knots=KNOTS, cost="hand", seed=slow)
+    assert again.info["cost"] == pytest.approx(opt.info["cost"], rel=1e-5)
+
+
+def test_pose_target_reached_exactly(arm):
+    q_goal = np.array([0.4, 0.2, -0.7, 1.0, 1.3, -0.1, 0.15])
+    T_goal = arm.fk(q_goal)
+    opt = min_jerk(arm, Q0, target=T_goal, duration=T, knots=KNOTS, cost="hand")
+    T_end = arm.fk(opt.q[-1])
+    np.testing.assert_allclose(T_end[:3, 3], T_goal[:3, 3], atol=1e-8)
+    R_err = T_goal[:3, :3].T @ T_end[:3, :3]
+    assert np.arccos(np.clip((np.trace(R_err) - 1) / 2, -1, 1)) < 1e-6
+    assert np.all(opt.q >= arm.lower - 1e-9) and np.all(opt.q <= arm.upper + 1e-9)
+
+
+def test_unreachable_target_raises(arm):
+    with pytest.raises(Unreachable):
+        min_jerk(arm, Q0, target=np.array([2.0, 0.0, 0.0]), duration=T, knots=KNOTS, cost="hand")
+
+
+def test_hand_problem_too_fast_for_v_max_raises_with_status(arm, reach):
+    target, _ = reach
+    with pytest.raises((InfeasibleProblem, NotConverged)) as err:
+        min_jerk(arm, Q0, target=target, duration=T, knots=KNOTS, cost="hand", v_max=0.02)
+    assert err.value.status and err.value.solver == "ipopt"
+
+
+def test_hoap2_reach(reach):
+    """Any arm: the 4-DOF HOAP-2 with the numeric IK seed."""
+    arm = pl.robots.hoap2()
+    q0 = np.array([0.3, 0.2, 0.1, 0.8])
+    target = arm.position(q0) + np.array([0.03, 0.02, 0.04])
+    opt = min_jerk(arm, q0, target=target, duration=1.0, knots=12, cost="hand", dt=0.01)
+    assert opt.info["target_error"] < 1e-8
+    assert pl.metrics.straightness(opt) < 1.01
