@@ -35,6 +35,7 @@ EXPECT_KEYS = {
     "straightness_max": float,
     "time_max": float,
     "tracking_error_max": float,
+    "jumps_max": float,
 }
 BASELINES = ("optimal", "optimal-retimed", "retimed")
 
@@ -603,11 +604,14 @@ def load(path) -> Problem:
         "cost": opt.string("cost", "hand", choices=("hand", "joint")),
         "duration": opt.number("duration", positive=True),
         "reference": opt.string("reference", None),
+        "joint_weight": opt.number("joint_weight", minimum=0.0),
     }
+    if optimizer["duration"] is not None and optimizer["duration"] < 4 * dt:
+        opt.fail("optimizer.duration", f"a duration ≥ 4 steps of vite.dt = {dt:g} s", optimizer["duration"])
     names = [c.name for c in controllers]
     if optimizer["reference"] is not None and optimizer["reference"] not in names:
         opt.fail("optimizer.reference", "one of " + ", ".join(names), optimizer["reference"])
-    opt.done({"knots", "cost", "duration", "reference"})
+    opt.done({"knots", "cost", "duration", "reference", "joint_weight"})
 
     rows = set(names)
     if follow_poses is None:

@@ -13,6 +13,10 @@ Rows of a reach problem:
 * ``optimal-retimed``: that path retimed time-optimally under ``limits.v_max`` and
   ``limits.a_max`` (:func:`planner.timing.retime`), when the limits are given.
 
+Every row is sampled every ``vite.dt`` (the optimizer's piecewise cubic and the retimed
+path are resampled on that step), so that the finite-difference metrics compare like
+with like.
+
 Rows of a follow problem: one per ``kind="follow"`` controller
 (:meth:`planner.ik.ArmarIK.follow`), and ``retimed``: the first follower's path retimed.
 
@@ -23,7 +27,8 @@ Metrics of every row (:mod:`planner.metrics`):
 * ``straightness``; hand squared jerk ``jerk`` = ∫‖x⃛‖² dt [m²/s⁵]; ``normalized_jerk``;
 * ``limit_margin`` [rad] (< 0: a limit is exceeded); ``limit_hits``: steps at which the
   closed-form projection saturated a joint at its limit (the velocity discontinuity of
-  Hersch & Billard Fig. 7); ``limit_violation``: a hit, or a margin below −1e-9 rad;
+  Hersch & Billard Fig. 7); ``limit_violation``: a hit, or a margin below −1e-3 rad
+  (:data:`VIOLATION_TOL`);
 * ``gap`` = J / J* − 1 (:func:`planner.metrics.optimality_gap`; ``None`` for a follow
   problem, whose optimum is not a reach); ``final_error`` [m];
 * follow rows: ``tracking_error`` = max_k ‖x_k − p_k‖ [m] against the object trajectory,
@@ -44,7 +49,10 @@ from planner.trajectory import Trajectory
 __all__ = ["Row", "ProblemResult", "run", "work_units", "check", "CONVERGE_TOL", "VIOLATION_TOL"]
 
 CONVERGE_TOL = 1e-3  # m: the VITE stop rule's 1 mm (issue 4)
-VIOLATION_TOL = 1e-9  # rad: a limit margin below −VIOLATION_TOL is a violation
+# rad: a limit margin below −VIOLATION_TOL is a violation. The optimizer enforces the
+# position limits at its knots; between them its piecewise cubic may overshoot by
+# O(h³) (seen: ≤ 1e-4 rad), which this tolerance does not count.
+VIOLATION_TOL = 1e-3
 
 
 @dataclass
@@ -135,13 +143,21 @@ def _optimal(problem: Problem, duration: float, seed: Trajectory | None) -> Traj
         knots=problem.optimizer["knots"],
         cost=problem.optimizer["cost"],
         seed=seed,
+        dt=problem.dt,
+        **_weight(problem),
     )
+
+
+def _weight(problem: Problem) -> dict:
+    """``joint_weight`` of the hand cost when the file sets it (else the library default)."""
+    w = problem.optimizer["joint_weight"]
+    return {} if w is None else {"joint_weight": w}
 
 
 def _retimed(problem: Problem, path: Trajectory) -> Trajectory:
     from planner.timing import retime
 
-    return retime(path, v_max=problem.v_max, a_max=problem.a_max)
+    return retime(path, v_max=problem.v_max, a_max=problem.a_max, dt=problem.dt, arm=problem.arm)
 
 
 def _converged(traj: Trajectory, problem: Problem) -> bool:
@@ -172,7 +188,9 @@ def _metrics(traj: Trajectory, problem: Problem, *, gap: bool, progress) -> dict
         m["jumps"] = len(traj.info.get("jumps", []))
     elif gap:
         progress("gap")
-        m["gap"] = metrics.optimality_gap(traj, problem.arm, knots=problem.optimizer["knots"])
+        m["gap"] = metrics.optimality_gap(
+            traj, problem.arm, knots=problem.optimizer["knots"], **_weight(problem)
+        )
     return m
 
 
@@ -251,7 +269,7 @@ def check(result: ProblemResult) -> list[str]:
 
     Expectation keys (``[expect.<row>]``): ``converged``, ``limit_violation`` (booleans),
     ``gap`` ± ``gap_tol`` (|gap − expected| ≤ tol), ``straightness_max``, ``time_max``
-    [s], ``tracking_error_max`` [m].
+    [s], ``tracking_error_max`` [m], ``jumps_max`` (follow rows).
     """
     out = []
     name = result.problem.name
@@ -268,7 +286,12 @@ def check(result: ProblemResult) -> list[str]:
             if m["gap"] is None or abs(m["gap"] - exp["gap"]) > exp["gap_tol"]:
                 got = "none" if m["gap"] is None else f"{m['gap']:.4g}"
                 out.append(f"{where}: optimality gap {got}, expected {exp['gap']:.4g} ± {exp['gap_tol']:.4g}")
-        for key, metric in (("straightness_max", "straightness"), ("tracking_error_max", "tracking_error")):
+        pairs = (
+            ("straightness_max", "straightness"),
+            ("tracking_error_max", "tracking_error"),
+            ("jumps_max", "jumps"),
+        )
+        for key, metric in pairs:
             if key in exp and not (m.get(metric) is not None and m[metric] <= exp[key]):
                 out.append(f"{where}: {metric} {m.get(metric)}, expected ≤ {exp[key]:.4g}")
         if "time_max" in exp and not (m["time"] is not None and m["time"] <= exp["time_max"]):

@@ -1,0 +1,87 @@
+"""Regression on the shipped suite: every problem runs and meets its file's expectations
+(convergence, limit violations, optimality gap within its tolerance), and the check
+catches degraded controllers."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+
+import numpy as np
+import pytest
+
+import planner as pl
+from planner.problems import Controller
+
+NAMES = pl.problems.shipped()
+_RESULTS: dict = {}
+
+
+def result(name):
+    if name not in _RESULTS:
+        _RESULTS[name] = pl.problems.run(pl.problems.load(name))
+    return _RESULTS[name]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_shipped_problem_meets_its_expectations(name):
+    res = result(name)
+    assert res.failures == [], "\n".join(res.failures)
+    p = res.problem
+    for row, exp in p.expect.items():
+        assert row in res.rows, f"{name}: expectation for {row!r}, which did not run"
+        assert exp, f"{name}/{row}: empty expectation"
+    for row in res.rows.values():
+        # independent of the controller: the hand really is where FK says, within the limits
+        # up to the closed-form saturation (margin ≥ 0) and the retimed rows' resampling
+        np.testing.assert_allclose(row.traj.x, p.arm.fk_batch(row.traj.q)[:, :3, 3], atol=1e-9)
+        assert row.metrics["limit_margin"] >= -1e-3, f"{name}/{row.name} leaves the joint limits"
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_expectations_are_justified_in_the_file(name):
+    """Every [expect.<row>] block carries a comment saying how its numbers were measured."""
+    text = open(pl.problems.load(name).path, encoding="utf-8").read()
+    blocks = re.split(r"^(?=\[)", text, flags=re.M)
+    expect = [b for b in blocks if b.startswith("[expect.")]
+    assert expect, f"{name} has no expectations"
+    for block in expect:
+        assert re.search(r"#.*measured", block), (
+            f"{name}: {block.splitlines()[0]} says not how it was measured"
+        )
+
+
+def _degraded(problem, row, **changes):
+    """The problem with controller ``row`` replaced by a degraded one under the same name
+    (so the file's expectations for ``row`` apply to it)."""
+    ctrl = next(c for c in problem.controllers if c.name == row)
+    mode = changes.pop("mode", ctrl.mode)
+    bad = Controller(row, ctrl.kind, mode, {**ctrl.options, **changes})
+    return dataclasses.replace(problem, controllers=[bad])
+
+
+def test_unmodulated_weights_are_caught():
+    """hybrid-jla without eq. 12 (fixed hybrid weights) runs into the joint limits behind
+    the neck: the expectations of hybrid-jla fail."""
+    problem = pl.problems.load("hoap2_behind_neck")
+    exp = problem.expect["hybrid-jla"]
+    assert exp["limit_violation"] is False
+    res = pl.problems.run(_degraded(problem, "hybrid-jla", mode="hybrid"), baseline=False)
+    assert any("hybrid-jla: limit_violation is True" in f for f in res.failures), res.failures
+    assert any("hybrid-jla: optimality gap" in f for f in res.failures), res.failures
+
+
+def test_wrong_beta_is_caught():
+    """β ten times too large (0.3 instead of 0.03 per step) makes the central reach fast
+    and jerky: its optimality gap leaves the file's tolerance."""
+    problem = pl.problems.load("hoap2_central_reach")
+    res = pl.problems.run(_degraded(problem, "hybrid-jla", beta=0.3), baseline=False)
+    assert any("hybrid-jla: optimality gap" in f for f in res.failures), res.failures
+
+
+def test_the_check_passes_the_undegraded_controller():
+    """The counterpart of the two tests above: the same runs with the file's own
+    controller meet the expectations (so the failures above come from the degradation)."""
+    for name in ("hoap2_behind_neck", "hoap2_central_reach"):
+        res = result(name)
+        assert not [f for f in res.failures if "/hybrid-jla:" in f]
