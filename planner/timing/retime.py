@@ -7,9 +7,10 @@ Pham 2018) finds the fastest rest-to-rest s(t) with, per joint j,
     |q̇_j| = |q'_j(s) ṡ| ≤ v_max,j,    |q̈_j| = |q'_j(s) s̈ + q''_j(s) ṡ²| ≤ a_max,j,
 
 imposed at the gridpoints only, so the time-parametrized output overshoots between
-them. :func:`retime` therefore checks the returned samples (every dt, the analytic
-derivatives of the retimed spline) and re-solves with limits scaled down by the
-observed overshoot and a grid twice as fine, until both hold to 0.5 %.
+them. :func:`retime` evaluates the solution exactly (constant path acceleration on each
+grid segment, as toppra's ``ParametrizeConstAccel``) at every sample, checks both
+limits there, and re-solves with the limits scaled down by the observed overshoot and a
+grid twice as fine, until both hold to 0.5 %.
 """
 
 from __future__ import annotations
@@ -45,6 +46,29 @@ def _limit(value, n: int, name: str) -> np.ndarray:
     if np.any(arr <= 0):
         raise InvalidInput(f"{name} must be positive (a scalar or one value per joint), got {arr.tolist()}")
     return arr
+
+
+def _sample(spline, grid: np.ndarray, sd: np.ndarray, dt: float):
+    """Exact evaluation of the constant-path-acceleration timing through (s_i, ṡ_i).
+
+    On segment i: s̈_i = (ṡ_{i+1}² − ṡ_i²) / (2Δs_i), Δt_i = 2Δs_i / (ṡ_i + ṡ_{i+1});
+    at τ into it ṡ = ṡ_i + s̈_i τ, s = s_i + ṡ_i τ + s̈_i τ²/2; then q̇ = q'(s) ṡ and
+    q̈ = q'(s) s̈ + q''(s) ṡ². Returns t (M,), q, q̇, q̈ (M, n) on a uniform grid of step
+    T / round(T / dt).
+    """
+    ds = np.diff(grid)
+    sdd = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
+    t_grid = np.concatenate([[0.0], np.cumsum(2.0 * ds / (sd[:-1] + sd[1:]))])
+    T = t_grid[-1]
+    t = np.linspace(0.0, T, max(int(round(T / dt)), 2) + 1)
+    i = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(ds) - 1)
+    tau = t - t_grid[i]
+    s_dot = sd[i] + sdd[i] * tau
+    s = np.clip(grid[i] + sd[i] * tau + sdd[i] * tau**2 / 2, 0.0, 1.0)
+    dq, ddq = spline(s, 1), spline(s, 2)
+    qd = dq * s_dot[:, None]
+    qdd = dq * sdd[i][:, None] + ddq * (s_dot**2)[:, None]
+    return t, spline(s), qd, qdd
 
 
 def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
@@ -92,30 +116,28 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Q, axis=0), axis=1))])
     ss /= ss[-1]
     spline = ta.SplineInterpolator(ss, Q)
-    grid = max(100, 20 * Q.shape[0])
+    grid = np.linspace(0.0, 1.0, max(100, 10 * Q.shape[0]) + 1)
     scale_v, scale_a = 1.0, 1.0
     start = time.perf_counter()
     rounds = 0
     while True:
         rounds += 1
-        lim_v = np.column_stack([-v_max, v_max]) * scale_v
-        lim_a = np.column_stack([-a_max, a_max]) * scale_a
         instance = algo.TOPPRA(
-            [constraint.JointVelocityConstraint(lim_v), constraint.JointAccelerationConstraint(lim_a)],
+            [
+                constraint.JointVelocityConstraint(np.column_stack([-v_max, v_max]) * scale_v),
+                constraint.JointAccelerationConstraint(np.column_stack([-a_max, a_max]) * scale_a),
+            ],
             spline,
-            gridpoints=np.linspace(0.0, 1.0, grid + 1),
-            parametrizer="ParametrizeConstAccel",
+            gridpoints=grid,
         )
-        timed = instance.compute_trajectory(0.0, 0.0)
-        if timed is None:
+        _, sd, _ = instance.compute_parameterization(0.0, 0.0)
+        if sd is None or not np.all(np.isfinite(sd)):
             raise InfeasibleProblem(
                 "TOPP-RA found no feasible time parametrization of the path under these limits",
                 status="infeasible",
                 solver="toppra",
             )
-        T = float(timed.duration)
-        t = np.linspace(0.0, T, max(int(round(T / dt)), 2) + 1)
-        q, qd, qdd = timed(t), timed(t, 1), timed(t, 2)
+        t, q, qd, qdd = _sample(spline, grid, np.maximum(sd, 0.0), dt)
         ratio_v = float(np.max(np.abs(qd) / v_max))
         ratio_a = float(np.max(np.abs(qdd) / a_max))
         if ratio_v <= 1 + _TOL and ratio_a <= 1 + _TOL:
@@ -127,9 +149,11 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
                 status="limits_violated",
                 solver="toppra",
             )
-        scale_v *= min(1.0, 1.0 / ratio_v)
-        scale_a *= min(1.0, 1.0 / ratio_a)
-        grid *= 2
+        # overshoot between gridpoints: tighten by what was seen (to 0.1 % inside) and refine
+        scale_v *= min(1.0, 0.999 / ratio_v)
+        scale_a *= min(1.0, 0.999 / ratio_a)
+        grid = np.linspace(0.0, 1.0, 2 * (len(grid) - 1) + 1)
+    T = float(t[-1])
     q[0], q[-1] = Q[0], Q[-1]
     h = t[1] - t[0]
     info = {
@@ -138,7 +162,7 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
         "velocity_ratio": ratio_v,
         "acceleration_ratio": ratio_a,
         "rounds": rounds,
-        "gridpoints": grid + 1,
+        "gridpoints": len(grid),
         "solve_time": time.perf_counter() - start,
         "solver": "toppra",
     }
