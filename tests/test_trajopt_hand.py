@@ -104,3 +104,28 @@ def test_hoap2_reach(reach):
     opt = min_jerk(arm, q0, target=target, duration=1.0, knots=12, cost="hand", dt=0.01)
     assert opt.info["target_error"] < 1e-8
     assert pl.metrics.straightness(opt) < 1.01
+
+
+@pytest.mark.parametrize("terminal", ["position", "pose"])
+def test_assembled_hessian_matches_automatic_differentiation(terminal):
+    """The block-assembled ∇²L given to IPOPT equals CasADi's Hessian of the whole
+    Lagrangian λ_f f + λ_gᵀ g (built from the solver's own f and g)."""
+    import casadi as ca
+
+    from planner.trajopt.nlp import HandNLP, hand_nlp
+    from planner.trajopt.transcription import Layout
+
+    arm = pl.robots.hoap2()
+    layout = Layout(arm.n, 6)
+    nlp, _ = hand_nlp(arm, layout, "hand", terminal)
+    rng = np.random.default_rng(3)
+    x = rng.normal(scale=0.5, size=layout.size)
+    p = HandNLP.parameters(1e-3, arm.fk(rng.uniform(arm.lower, arm.upper)))
+    m = nlp.lbg.size
+    lam_f, lam_g = 0.7, rng.normal(size=m)
+    xs, ps, lf, lg = ca.MX.sym("x", layout.size), ca.MX.sym("p", 13), ca.MX.sym("lf"), ca.MX.sym("lg", m)
+    f, g = nlp.oracle(xs, ps)
+    auto = ca.Function("H", [xs, ps, lf, lg], [ca.hessian(lf * f + ca.dot(lg, g), xs)[0]])
+    H_auto = np.triu(np.asarray(ca.densify(auto(x, p, lam_f, lam_g))))
+    H_ours = np.asarray(ca.densify(nlp.hess_lag(x, p, lam_f, lam_g)))
+    np.testing.assert_allclose(H_ours, H_auto, rtol=1e-9, atol=1e-9 * np.max(np.abs(H_auto)))

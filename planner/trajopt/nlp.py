@@ -15,6 +15,12 @@ The hand jerk is exact for the piecewise-cubic q(s): with the interval's polynom
 state at the Gauss node (q, q', q''), and x(ε) = p(q + q'ε + q''ε²/2 + uε³/6) through
 ``arm.fk_symbolic``, x''' = d³x/dε³ at ε = 0 (CasADi forward differentiation).
 
+IPOPT gets the exact Hessian of the Lagrangian, assembled from 4n × 4n blocks (the hand
+cost of interval k depends only on (q_k, q'_k, q''_k, u_k)) instead of CasADi's
+automatic Hessian of the whole graph: the same values (tested), a build of ~0.5 s
+instead of ~30 s at 50 knots on ARMAR, and ~1.5× faster iterations. The per-interval
+Hessian (~6·10⁵ SX instructions for ARMAR) is still what an iteration costs.
+
 Terminal conditions: ``"q"`` (final configuration fixed by bounds, no constraint),
 ``"position"`` p(q_{K−1}) = target, or ``"pose"``: position and the orientation error
 vee(R_tᵀR − RᵀR_t)/2 = 0 with tr(R_tᵀR) ≥ 0 (which excludes the spurious half-turn
@@ -61,6 +67,82 @@ def _hand_jerk_function(arm):
     return ca.Function("hand_jerk", [q, v, a, u], [ca.substitute(d3, eps, 0)])
 
 
+def _terminal_function(arm, terminal: str):
+    """SX Function (q_end, p) → end conditions: p(q) − target (3), and for a pose also
+    vee(R_tᵀR − RᵀR_t)/2 (3) and tr(R_tᵀR) (1, ≥ 0)."""
+    import casadi as ca
+
+    q, p = ca.SX.sym("q", arm.n), ca.SX.sym("p", 13)
+    T_end = arm.fk_symbolic(q)
+    out = [T_end[:3, 3] - p[1:4]]
+    if terminal == "pose":
+        M = ca.mtimes(ca.reshape(p[4:13], 3, 3).T, T_end[:3, :3])
+        out += [0.5 * ca.vertcat(M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]), ca.trace(M)]
+    return ca.Function("end", [q, p], [ca.vertcat(*out)])
+
+
+def _interval_functions(arm, h: float):
+    """SX Functions of one interval's y = (q_k, q'_k, q''_k, u_k) (4n): its 2-point Gauss
+    hand cost Σ_i (h/2) ‖x'''(τ_i)‖², and that cost's exact Hessian (4n × 4n)."""
+    import casadi as ca
+
+    n = arm.n
+    y = ca.SX.sym("y", 4 * n)
+    q, v, a, u = (y[i * n : (i + 1) * n] for i in range(4))
+    jerk = _hand_jerk_function(arm)
+    cost = 0
+    for tau in h * (0.5 + np.array([-1.0, 1.0]) * np.sqrt(3.0) / 6.0):
+        node = jerk(
+            q + v * tau + a * tau**2 / 2 + u * tau**3 / 6, v + a * tau + u * tau**2 / 2, a + u * tau, u
+        )
+        cost += 0.5 * h * ca.sumsqr(node)
+    return ca.Function("interval_cost", [y], [cost]), ca.Function(
+        "interval_hess", [y], [ca.hessian(cost, y)[0]]
+    )
+
+
+def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m: int):
+    """The exact ∇²ₓ(λ_f f + λ_gᵀ g) assembled from the interval blocks (the hand cost of
+    interval k depends on its own 4n variables only: block diagonal after a permutation
+    P), the regularization 2 w h_s I on the jerks and the end conditions' Hessian on
+    q_{K−1} (the dynamics are linear). The same values as CasADi's automatic Hessian of
+    the whole graph, at a fraction of its build and evaluation time."""
+    import casadi as ca
+
+    n, K, N, h = layout.n, layout.knots, layout.intervals, layout.h
+    x, p = ca.MX.sym("x", layout.size), ca.MX.sym("p", 13)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", m)
+    blocks = [ca.reshape(x[layout.block(b)], n, -1) for b in ("q", "dq", "ddq", "u")]
+    Y = ca.vertcat(blocks[0][:, :-1], blocks[1][:, :-1], blocks[2][:, :-1], blocks[3])
+    H_blocks = ca.diagcat(*ca.horzsplit(interval_hess.map(N)(Y), 4 * n))
+    rows, cols = [], []
+    for k in range(N):
+        for b, name in enumerate(("q", "dq", "ddq", "u")):
+            rows += [4 * n * k + b * n + j for j in range(n)]
+            cols += [layout.block(name).start + k * n + j for j in range(n)]
+    P = ca.DM(ca.Sparsity.triplet(4 * n * N, layout.size, rows, cols), 1.0)
+    u = layout.block("u")
+    S_u = ca.DM(
+        ca.Sparsity.triplet(n * N, layout.size, list(range(n * N)), list(range(u.start, u.stop))), 1.0
+    )
+    H = lam_f * (ca.mtimes([P.T, H_blocks, P]) + 2.0 * p[0] * h * ca.mtimes(S_u.T, S_u))
+    if terminal in ("position", "pose"):
+        end = _terminal_function(arm, terminal)
+        qs, ps = ca.SX.sym("q", n), ca.SX.sym("p", 13)
+        lam = ca.SX.sym("lam", end.size1_out(0))
+        end_hess = ca.Function("end_hess", [qs, ps, lam], [ca.hessian(ca.dot(lam, end(qs, ps)), qs)[0]])
+        last = (K - 1) * n
+        S_end = ca.DM(ca.Sparsity.triplet(n, layout.size, list(range(n)), list(range(last, last + n))), 1.0)
+        H += ca.mtimes([S_end.T, end_hess(x[last : last + n], p, lam_g[3 * n * N :]), S_end])
+    return ca.Function(
+        "nlp_hess_l",
+        [x, p, lam_f, lam_g],
+        [ca.triu(H)],
+        ["x", "p", "lam_f", "lam_g"],
+        ["triu_hess_gamma_x_x"],
+    )
+
+
 class HandNLP:
     """An IPOPT solver for one (arm, K, cost, terminal), with its (f, g) oracle."""
 
@@ -69,10 +151,11 @@ class HandNLP:
 
         n, K, N, h = layout.n, layout.knots, layout.intervals, layout.h
         self.layout, self.cost, self.terminal = layout, cost, terminal
-        Q, V, A = (ca.SX.sym(name, n, K) for name in ("Q", "V", "A"))
-        U = ca.SX.sym("U", n, N)
-        p = ca.SX.sym("p", 13)
-        w, target, R_t = p[0], p[1:4], ca.reshape(p[4:13], 3, 3)
+        sym = ca.MX if cost == "hand" else ca.SX  # MX: the hand terms stay calls of SX functions
+        Q, V, A = (sym.sym(name, n, K) for name in ("Q", "V", "A"))
+        U = sym.sym("U", n, N)
+        p = sym.sym("p", 13)
+        w = p[0]
         g = [
             Q[:, 1:] - (Q[:, :-1] + h * V[:, :-1] + h**2 / 2 * A[:, :-1] + h**3 / 6 * U),
             V[:, 1:] - (V[:, :-1] + h * A[:, :-1] + h**2 / 2 * U),
@@ -80,35 +163,24 @@ class HandNLP:
         ]
         lbg, ubg = [np.zeros(3 * n * N)], [np.zeros(3 * n * N)]
         if terminal in ("position", "pose"):
-            T_end = arm.fk_symbolic(Q[:, -1])
-            g.append(T_end[:3, 3] - target)
-            lbg.append(np.zeros(3))
-            ubg.append(np.zeros(3))
-            if terminal == "pose":
-                M = ca.mtimes(R_t.T, T_end[:3, :3])
-                g.append(0.5 * ca.vertcat(M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]))
-                g.append(ca.trace(M))
-                lbg += [np.zeros(3), np.zeros(1)]
-                ubg += [np.zeros(3), np.full(1, np.inf)]
+            end = _terminal_function(arm, terminal)
+            g.append(end(Q[:, -1], p))
+            lbg.append(np.zeros(end.size1_out(0)))
+            ubg.append(np.zeros(3) if terminal == "position" else np.r_[np.zeros(6), np.inf])
         f = h * ca.sumsqr(U)
-        if cost == "hand":
-            hand_jerk = _hand_jerk_function(arm).map(N)
-            J_hand = 0
-            for tau in h * (0.5 + np.array([-1.0, 1.0]) * np.sqrt(3.0) / 6.0):  # 2-point Gauss
-                jerk = hand_jerk(
-                    Q[:, :-1] + V[:, :-1] * tau + A[:, :-1] * tau**2 / 2 + U * tau**3 / 6,
-                    V[:, :-1] + A[:, :-1] * tau + U * tau**2 / 2,
-                    A[:, :-1] + U * tau,
-                    U,
-                )
-                J_hand += 0.5 * h * ca.sumsqr(jerk)
-            self.hand_cost = ca.Function("hand_cost", [ca.veccat(Q, V, A, U)], [J_hand])
-            f = J_hand + w * f
         x = ca.veccat(Q, V, A, U)
         G = ca.veccat(*g)
+        options = dict(_IPOPT)
+        if cost == "hand":
+            interval_cost, interval_hess = _interval_functions(arm, h)
+            J_hand = ca.sum2(interval_cost.map(N)(ca.vertcat(Q[:, :-1], V[:, :-1], A[:, :-1], U)))
+            self.hand_cost = ca.Function("hand_cost", [x], [J_hand])
+            f = J_hand + w * f
+            self.hess_lag = _hessian_of_lagrangian(arm, layout, interval_hess, terminal, G.shape[0])
+            options["hess_lag"] = self.hess_lag
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.oracle = ca.Function("fg", [x, p], [f, G])
-        self.solver = ca.nlpsol("min_jerk", "ipopt", {"x": x, "p": p, "f": f, "g": G}, _IPOPT)
+        self.solver = ca.nlpsol("min_jerk", "ipopt", {"x": x, "p": p, "f": f, "g": G}, options)
 
     @staticmethod
     def parameters(joint_weight: float, target) -> np.ndarray:

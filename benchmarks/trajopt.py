@@ -1,0 +1,354 @@
+"""Benchmark of planner.trajopt and planner.timing against peers, in one run.
+
+    python benchmarks/trajopt.py [--repeat 5] [--knots 50] [--seed 0]
+
+Prints a Markdown report. The problem: the 7-DOF ARMAR arm, a hand-position reach of
+11 cm from a mid-workspace configuration in T = 1 s, joint limits, rest at both ends.
+
+* ``min_jerk(cost="joint")``: the per-joint active-set QPs (final configuration from
+  the numeric IK, which is timed separately), with and without an active v_max;
+* ``min_jerk(cost="hand")``: IPOPT with the exact, block-assembled Hessian. *build* is the one-off CasADi
+  construction of the cached solver; *cold* starts from the joint quintic to the IK
+  goal; *warm* is a 1 cm displaced target seeded with the previous optimum;
+* ``retime``: TOPP-RA on 10 random waypoints (7 joints), with the limit check on the
+  returned samples;
+* Drake's ``KinematicTrajectoryOptimization`` (B-spline, SNOPT) on the same reach, with
+  acceleration bounds and with jerk bounds, when ``pydrake`` imports;
+* ruckig (time-optimal, jerk-limited) for a rest-to-rest joint move, next to min_jerk's
+  joint QP on the same move at 1.2× ruckig's duration, when ``ruckig`` imports.
+
+Times are medians of ``--repeat`` wall-clock runs on whatever machine runs this (the
+report says how many cores it saw). Solver times exclude Python set-up where the solver
+reports its own; "call" times are the whole public call.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+
+import planner as pl
+from planner.metrics import squared_jerk
+from planner.trajopt import min_jerk
+
+Q0 = np.array([0.2, 0.3, -0.5, 1.2, 1.0, 0.1, 0.0])
+DX = np.array([0.08, -0.05, 0.06])
+T = 1.0
+
+
+def _median(values) -> float:
+    return float(np.median(values))
+
+
+def _timed(fn, repeat: int):
+    times, out = [], None
+    for _ in range(repeat):
+        start = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - start)
+    return _median(times), out
+
+
+def bench_joint(arm, target, knots, repeat):
+    rows = []
+    q_goal = pl.ik.solve_numeric(arm, target, Q0)
+    t_ik, _ = _timed(lambda: pl.ik.solve_numeric(arm, target, Q0), repeat)
+    rows.append(("numeric IK of the goal (solve_numeric)", f"{1e3 * t_ik:.2f}", "", "seed of both costs"))
+    for label, vmax in (("inactive", None), ("v_max active", 0.8 * 1.875 * np.max(np.abs(q_goal - Q0)) / T)):
+        runs = [
+            min_jerk(arm, Q0, q_goal=q_goal, duration=T, knots=knots, cost="joint", v_max=vmax)
+            for _ in range(repeat)
+        ]
+        t_call, _ = _timed(
+            lambda vmax=vmax: min_jerk(
+                arm, Q0, q_goal=q_goal, duration=T, knots=knots, cost="joint", v_max=vmax
+            ),
+            repeat,
+        )
+        solve = _median([r.info["solve_time"] for r in runs])
+        rows.append(
+            (
+                f"min_jerk joint cost, QP ({runs[0].info['solver']}), bounds {label}",
+                f"{1e3 * solve:.2f}",
+                f"{1e3 * t_call:.2f}",
+                f"cost {runs[0].info['cost']:.4g} rad²/s⁵",
+            )
+        )
+    nlp = [
+        min_jerk(arm, Q0, q_goal=q_goal, duration=T, knots=knots, cost="joint", solver="ipopt")
+        for _ in range(repeat + 1)
+    ][1:]
+    diff = np.max(
+        np.abs(nlp[0].q - min_jerk(arm, Q0, q_goal=q_goal, duration=T, knots=knots, cost="joint").q)
+    )
+    rows.append(
+        (
+            "min_jerk joint cost, IPOPT (same problem)",
+            f"{1e3 * _median([r.info['solve_time'] for r in nlp]):.2f}",
+            "",
+            f"{nlp[0].info['iterations']} iterations, max |Δq| vs QP {diff:.1e} rad",
+        )
+    )
+    return rows, q_goal
+
+
+def bench_hand(arm, target, knots, repeat):
+    rows = []
+    start = time.perf_counter()
+    first = min_jerk(arm, Q0, target=target, duration=T, knots=knots, cost="hand")
+    first_call = time.perf_counter() - start
+    rows.append(
+        (
+            "min_jerk hand cost: build (once per arm, knots, target kind)",
+            f"{1e3 * first.info['build_time']:.0f}",
+            f"{1e3 * first_call:.0f}",
+            "CasADi graph + per-interval exact Hessian",
+        )
+    )
+    cold = [min_jerk(arm, Q0, target=target, duration=T, knots=knots, cost="hand") for _ in range(repeat)]
+    rows.append(
+        (
+            "min_jerk hand cost, IPOPT cold (IK quintic guess)",
+            f"{1e3 * _median([r.info['solve_time'] for r in cold]):.0f}",
+            "",
+            f"{cold[0].info['iterations']} iterations, hand jerk {cold[0].info['hand_jerk']:.4g} m²/s⁵",
+        )
+    )
+    moved = target + np.array([0.0, 0.0, 0.01])
+    warm = [
+        min_jerk(arm, Q0, target=moved, duration=T, knots=knots, cost="hand", seed=first)
+        for _ in range(repeat)
+    ]
+    rows.append(
+        (
+            "min_jerk hand cost, IPOPT warm (1 cm moved target, seeded)",
+            f"{1e3 * _median([r.info['solve_time'] for r in warm]):.0f}",
+            "",
+            f"{warm[0].info['iterations']} iterations",
+        )
+    )
+    return rows, first
+
+
+def bench_retime(rng, repeat):
+    W = np.cumsum(rng.normal(scale=0.3, size=(10, 7)), axis=0)
+    v_max, a_max = np.full(7, 1.0), np.full(7, 3.0)
+    pl.timing.retime(W, v_max=v_max, a_max=a_max)  # import and first-call overhead
+    t_call, timed = _timed(lambda: pl.timing.retime(W, v_max=v_max, a_max=a_max), repeat)
+    info = timed.info
+    viol = max(info["velocity_ratio"], info["acceleration_ratio"]) - 1.0
+    return [
+        (
+            "retime (TOPP-RA), 10 waypoints × 7 joints, dt = 1 ms",
+            f"{1e3 * t_call:.2f}",
+            "",
+            f"T = {info['duration']:.3f} s, {info['rounds']} solve(s), worst limit use "
+            f"{100 * (1 + viol):.2f} % (violation {'none' if viol <= 0.005 else f'{100 * viol:.2f} %'})",
+        )
+    ]
+
+
+def _urdf(arm) -> str:
+    """A URDF of the arm's kinematic chain (the same joint placements and axes)."""
+    import pinocchio as pin
+
+    def origin(M):
+        xyz = " ".join(f"{v:.17g}" for v in M[:3, 3])
+        rpy = " ".join(f"{v:.17g}" for v in pin.rpy.matrixToRpy(M[:3, :3]))
+        return f'<origin xyz="{xyz}" rpy="{rpy}"/>'
+
+    inertia = '<inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0" ixz="0" iyz="0"/>'
+    inertial = f'<inertial><mass value="1"/>{inertia}</inertial>'
+    parts = ['<robot name="arm">', f'<link name="base">{inertial}</link>']
+    parent = "base"
+    for j, joint in enumerate(arm.joints):
+        axis = " ".join(f"{v:.17g}" for v in joint.axis)
+        parts.append(f'<link name="link{j}">{inertial}</link>')
+        parts.append(
+            f'<joint name="{arm.joint_names[j]}" type="revolute"><parent link="{parent}"/>'
+            f'<child link="link{j}"/>{origin(joint.placement)}<axis xyz="{axis}"/>'
+            f'<limit lower="{arm.lower[j]:.17g}" upper="{arm.upper[j]:.17g}" effort="1" velocity="10"/>'
+            "</joint>"
+        )
+        parent = f"link{j}"
+    parts.append(f'<link name="tcp">{inertial}</link>')
+    parts.append(
+        f'<joint name="tcp_fixed" type="fixed"><parent link="{parent}"/><child link="tcp"/>'
+        f"{origin(arm.tip_placement)}</joint>"
+    )
+    parts.append("</robot>")
+    return "\n".join(parts)
+
+
+def bench_drake(arm, target, q_goal, repeat):
+    try:
+        from pydrake.all import (
+            KinematicTrajectoryOptimization,
+            MultibodyPlant,
+            Parser,
+            PositionConstraint,
+            Solve,
+        )
+    except ImportError:
+        return [("Drake KinematicTrajectoryOptimization", "—", "", "pydrake not installed")]
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(_urdf(arm), "urdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"))
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    plant.SetPositions(context, Q0)
+    drake_x = plant.CalcRelativeTransform(
+        context, plant.world_frame(), plant.GetFrameByName("tcp")
+    ).translation()
+    check = float(np.linalg.norm(drake_x - arm.position(Q0)))
+    n = arm.n
+    v_max, a_max, j_max = np.full(n, 2.0), np.full(n, 10.0), np.full(n, 100.0)
+    rows = []
+    for label in ("acceleration", "jerk"):
+        times, ok, err = [], True, 0.0
+        for _ in range(repeat):
+            start = time.perf_counter()
+            trajopt = KinematicTrajectoryOptimization(n, 10)
+            prog = trajopt.get_mutable_prog()
+            trajopt.AddDurationConstraint(T, T)
+            trajopt.AddPathEnergyCost(1.0)
+            trajopt.AddPositionBounds(arm.lower, arm.upper)
+            trajopt.AddVelocityBounds(-v_max, v_max)
+            if label == "acceleration":
+                trajopt.AddAccelerationBounds(-a_max, a_max)
+            else:
+                trajopt.AddJerkBounds(-j_max, j_max)
+            trajopt.AddPathPositionConstraint(Q0, Q0, 0)
+            reach = PositionConstraint(
+                plant, plant.world_frame(), target, target, plant.GetFrameByName("tcp"), np.zeros(3), context
+            )
+            trajopt.AddPathPositionConstraint(reach, 1)
+            trajopt.AddPathVelocityConstraint(np.zeros(n), np.zeros(n), 0)
+            trajopt.AddPathVelocityConstraint(np.zeros(n), np.zeros(n), 1)
+            guess = np.linspace(Q0, q_goal, 10).T
+            from pydrake.all import BsplineTrajectory
+
+            trajopt.SetInitialGuess(BsplineTrajectory(trajopt.basis(), list(guess.T.reshape(10, n, 1))))
+            result = Solve(prog)
+            times.append(time.perf_counter() - start)
+            ok = ok and result.is_success()
+            traj = trajopt.ReconstructTrajectory(result)
+            plant.SetPositions(context, traj.value(traj.end_time()).ravel())
+            err = float(
+                np.linalg.norm(
+                    plant.CalcRelativeTransform(
+                        context, plant.world_frame(), plant.GetFrameByName("tcp")
+                    ).translation()
+                    - target
+                )
+            )
+        rows.append(
+            (
+                f"Drake KinematicTrajectoryOptimization, {label} bounds ({result.get_solver_id().name()})",
+                f"{1e3 * _median(times):.0f}",
+                "",
+                f"success {ok}, 10 control points, end error {err:.1e} m (URDF FK check {check:.0e} m)",
+            )
+        )
+    return rows
+
+
+def bench_ruckig(arm, q_goal, knots, repeat):
+    try:
+        from ruckig import InputParameter, Result, Ruckig, Trajectory
+    except ImportError:
+        return [("ruckig", "—", "", "ruckig not installed")]
+    n = arm.n
+    v_max, a_max, j_max = 1.0, 4.0, 40.0
+    otg, inp = Ruckig(n), InputParameter(n)
+    inp.current_position, inp.target_position = Q0.tolist(), q_goal.tolist()
+    for key in ("current_velocity", "current_acceleration", "target_velocity", "target_acceleration"):
+        setattr(inp, key, [0.0] * n)
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v_max] * n, [a_max] * n, [j_max] * n
+    out = Trajectory(n)
+
+    def calc():
+        if otg.calculate(inp, out) not in (Result.Working, Result.Finished):
+            raise RuntimeError("ruckig failed")
+        return out
+
+    t_calc, traj = _timed(calc, repeat)
+    D = traj.duration
+    ts = np.linspace(0.0, D, int(round(D / 1e-3)) + 1)
+    q = np.array([traj.at_time(t)[0] for t in ts])
+    J_ruckig = squared_jerk(pl.Trajectory(ts, q), space="joint")
+    runs = [
+        min_jerk(
+            arm,
+            Q0,
+            q_goal=q_goal,
+            duration=1.2 * D,
+            knots=knots,
+            cost="joint",
+            v_max=v_max,
+            a_max=a_max,
+            j_max=j_max,
+        )
+        for _ in range(repeat)
+    ]
+    dense = min_jerk(
+        arm,
+        Q0,
+        q_goal=q_goal,
+        duration=1.2 * D,
+        knots=knots,
+        cost="joint",
+        v_max=v_max,
+        a_max=a_max,
+        j_max=j_max,
+        dt=1e-3,
+    )
+    return [
+        (
+            "ruckig, rest-to-rest joint move (time-optimal, jerk-limited)",
+            f"{1e3 * t_calc:.3f}",
+            "",
+            f"T = {D:.3f} s, ∫‖q⃛‖² = {J_ruckig:.4g} rad²/s⁵",
+        ),
+        (
+            "min_jerk joint QP, same move and bounds, T = 1.2 × ruckig's",
+            f"{1e3 * _median([r.info['solve_time'] for r in runs]):.2f}",
+            "",
+            f"∫‖q⃛‖² = {squared_jerk(dense, space='joint'):.4g} rad²/s⁵",
+        ),
+    ]
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--knots", type=int, default=50)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    arm = pl.robots.armar7()
+    target = arm.position(Q0) + DX
+    rows, q_goal = bench_joint(arm, target, args.knots, args.repeat)
+    hand_rows, _ = bench_hand(arm, target, args.knots, args.repeat)
+    rows += hand_rows
+    rows += bench_retime(rng, max(args.repeat, 20))
+    rows += bench_drake(arm, target, q_goal, args.repeat)
+    rows += bench_ruckig(arm, q_goal, args.knots, args.repeat)
+    print("# planner.trajopt / planner.timing benchmark\n")
+    print(
+        f"ARMAR 7-DOF, hand-position reach of {100 * np.linalg.norm(DX):.1f} cm in T = {T} s, joint limits, "
+        f"{args.knots} knots; median of {args.repeat} runs. Machine: {platform.machine()}, "
+        f"{os.cpu_count()} cores, Python {platform.python_version()}.\n"
+    )
+    print("| what | solver time [ms] | call [ms] | notes |")
+    print("|---|---:|---:|---|")
+    for row in rows:
+        print("| " + " | ".join(row) + " |")
+
+
+if __name__ == "__main__":
+    main()
