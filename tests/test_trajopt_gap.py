@@ -54,3 +54,14 @@ def test_gap_rejects_a_trajectory_of_another_arm(arm):
     traj = pl.Trajectory(np.linspace(0, 1, 10), np.zeros((10, 7)))
     with pytest.raises(InvalidInput):
         optimality_gap(traj, arm)
+
+
+def test_gap_of_an_armar_rollout_with_the_qp_projection():
+    arm = pl.robots.armar7()
+    q0 = np.array([0.2, 0.3, -0.5, 1.2, 1.0, 0.1, 0.0])
+    target = arm.position(q0) + np.array([0.08, -0.05, 0.06])
+    traj = pl.control.MultiReferential(arm, mode="hybrid-jla", projection="qp").reach(q0, target, steps=300)
+    gap, opt = optimality_gap(traj, arm, knots=16, return_optimum=True)
+    assert gap >= -1e-3
+    assert squared_jerk(opt) <= squared_jerk(traj)
+    np.testing.assert_allclose(opt.x[-1], arm.position(traj.q[-1]), atol=1e-8)
