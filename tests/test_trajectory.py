@@ -73,3 +73,12 @@ def test_errors(tmp_path):
     (tmp_path / "other.csv").write_text("a,b\n1,2\n")
     with pytest.raises(pl.InvalidInput, match="not a planner trajectory"):
         pl.Trajectory.load(tmp_path / "other.csv")
+
+
+def test_saved_file_has_ordinary_permissions(tmp_path):
+    umask = os.umask(0o022)
+    try:
+        _sine_traj().save(tmp_path / "traj.npz")
+    finally:
+        os.umask(umask)
+    assert (tmp_path / "traj.npz").stat().st_mode & 0o777 == 0o644
