@@ -122,6 +122,7 @@ def _humanlike(problem: Problem, duration: float) -> Trajectory:
         duration=duration,
         knots=problem.optimizer["knots"],
         cost="joint",
+        dt=problem.dt,
     )
 
 
