@@ -9,7 +9,8 @@ Prints a Markdown report. The problem: the 7-DOF ARMAR arm, a hand-position reac
   the numeric IK, which is timed separately), with and without an active v_max;
 * ``min_jerk(cost="hand")``: IPOPT with the exact, block-assembled Hessian. *build* is the one-off CasADi
   construction of the cached solver; *cold* starts from the joint quintic to the IK
-  goal; *warm* is a 1 cm displaced target seeded with the previous optimum;
+  goal; *warm* is a 1 cm displaced target seeded with the previous optimum; also at
+  20 knots (its hand path is within 6e-5 m of the 50-knot one, its hand jerk 1.2 % higher);
 * ``retime``: TOPP-RA on 10 random waypoints (7 joints), with the limit check on the
   returned samples;
 * Drake's ``KinematicTrajectoryOptimization`` (B-spline, SNOPT) on the same reach, with
@@ -103,7 +104,7 @@ def bench_hand(arm, target, knots, repeat):
     first_call = time.perf_counter() - start
     rows.append(
         (
-            "min_jerk hand cost: build (once per arm, knots, target kind)",
+            f"min_jerk hand cost, {knots} knots: build (once per arm, knots, target kind)",
             f"{1e3 * first.info['build_time']:.0f}",
             f"{1e3 * first_call:.0f}",
             "CasADi graph + per-interval exact Hessian",
@@ -112,7 +113,7 @@ def bench_hand(arm, target, knots, repeat):
     cold = [min_jerk(arm, Q0, target=target, duration=T, knots=knots, cost="hand") for _ in range(repeat)]
     rows.append(
         (
-            "min_jerk hand cost, IPOPT cold (IK quintic guess)",
+            f"min_jerk hand cost, {knots} knots, IPOPT cold (IK quintic guess)",
             f"{1e3 * _median([r.info['solve_time'] for r in cold]):.0f}",
             "",
             f"{cold[0].info['iterations']} iterations, hand jerk {cold[0].info['hand_jerk']:.4g} m²/s⁵",
@@ -125,13 +126,13 @@ def bench_hand(arm, target, knots, repeat):
     ]
     rows.append(
         (
-            "min_jerk hand cost, IPOPT warm (1 cm moved target, seeded)",
+            f"min_jerk hand cost, {knots} knots, IPOPT warm (1 cm moved target, seeded)",
             f"{1e3 * _median([r.info['solve_time'] for r in warm]):.0f}",
             "",
             f"{warm[0].info['iterations']} iterations",
         )
     )
-    return rows, first
+    return rows
 
 
 def bench_retime(rng, repeat):
@@ -333,8 +334,8 @@ def main(argv=None) -> None:
     arm = pl.robots.armar7()
     target = arm.position(Q0) + DX
     rows, q_goal = bench_joint(arm, target, args.knots, args.repeat)
-    hand_rows, _ = bench_hand(arm, target, args.knots, args.repeat)
-    rows += hand_rows
+    for knots in sorted({args.knots, 20}, reverse=True):
+        rows += bench_hand(arm, target, knots, args.repeat)
     rows += bench_retime(rng, max(args.repeat, 20))
     rows += bench_drake(arm, target, q_goal, args.repeat)
     rows += bench_ruckig(arm, q_goal, args.knots, args.repeat)
