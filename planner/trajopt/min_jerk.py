@@ -58,13 +58,11 @@ def solve(
     a_max=None,
     j_max=None,
     seed=None,
-    q_end_guess=None,
     solver: str | None = None,
     joint_weight: float = 1e-4,
 ):
     """Solve the transcription; returns (:class:`Solution`, info dict). Same arguments
-    as :func:`min_jerk` (``q_end_guess`` replaces the IK guess of the final configuration
-    when a target is given; the gap passes the rollout's own)."""
+    as :func:`min_jerk` (its ``dt`` aside)."""
     q0 = arm.check_q(q0, "q0")
     if not arm.within_limits(q0, tol=1e-9):
         raise InvalidInput("q0 is outside the joint limits; start from a configuration within them")
@@ -103,27 +101,24 @@ def solve(
     layout = Layout(n, int(knots))
     info = {"cost_kind": cost, "knots": layout.knots, "duration": duration, "target_kind": kind}
     if kind != "q" and (solver != "ipopt" or seed is None):
-        q_end = q_end_guess
-        if q_end is None:
-            from planner.ik import solve_numeric
+        from planner.ik import solve_numeric
 
-            q_end = solve_numeric(arm, target, q0)
+        q_end = solve_numeric(arm, target, q0)
         if solver != "ipopt":
             # min 720‖Δq‖²/T⁵ over the configurations reaching the target is the nearest one:
             # with inactive bounds this fixed end is the optimum of the free-end problem.
             q_goal, kind = np.asarray(q_end, dtype=float), "q"
             info["q_goal_from"] = "ik"
     lb, ub = bounds(layout, arm, q0, q_goal if kind == "q" else None, duration, v_max, a_max, j_max)
-    if seed is not None:
-        x0 = resample_guess(layout, seed)
-    else:
-        x0 = quintic_guess(layout, q0, q_goal if kind == "q" else q_end)
-
     if solver != "ipopt":
         build = 0.0
         x, mult, record = solve_joint_qp(layout, lb, ub, solver=qp_solver)
         f_opt = float(layout.h * np.sum(x[layout.block("u")] ** 2))
     else:
+        if seed is not None:
+            x0 = resample_guess(layout, seed)
+        else:
+            x0 = quintic_guess(layout, q0, q_goal if kind == "q" else q_end)
         nlp, build = hand_nlp(arm, layout, cost, kind)
         p = nlp.parameters(joint_weight, None if kind == "q" else target)
         f_seed, viol_seed = nlp.evaluate(x0, p)
