@@ -76,3 +76,31 @@ def test_bad_input(kwargs):
     path = kwargs.pop("path")
     with pytest.raises(InvalidInput):
         retime(path, **kwargs)
+
+
+def test_exact_sampler_matches_toppras_constant_acceleration_trajectory():
+    """The samples retime checks are toppra's own ParametrizeConstAccel trajectory."""
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    from planner.timing.retime import _sample
+
+    rng = np.random.default_rng(11)
+    W = np.cumsum(rng.normal(scale=0.3, size=(6, 3)), axis=0)
+    ss = np.linspace(0.0, 1.0, len(W))
+    path = ta.SplineInterpolator(ss, W)
+    limits = [
+        constraint.JointVelocityConstraint(np.column_stack([-np.ones(3), np.ones(3)])),
+        constraint.JointAccelerationConstraint(np.column_stack([-2 * np.ones(3), 2 * np.ones(3)])),
+    ]
+    grid = np.linspace(0.0, 1.0, 61)
+    instance = algo.TOPPRA(limits, path, gridpoints=grid, parametrizer="ParametrizeConstAccel")
+    _, sd, _ = instance.compute_parameterization(0.0, 0.0)
+    t, q, qd, qdd = _sample(path, grid, np.maximum(sd, 0.0), 1e-3)
+    reference = instance.compute_trajectory(0.0, 0.0)
+    assert t[-1] == pytest.approx(reference.duration, rel=1e-9)
+    inner = slice(1, -1)  # toppra's own end samples are clamped
+    np.testing.assert_allclose(q[inner], reference(t[inner]), atol=1e-9)
+    np.testing.assert_allclose(qd[inner], reference(t[inner], 1), atol=1e-7)
+    np.testing.assert_allclose(qdd[inner], reference(t[inner], 2), atol=1e-6)
