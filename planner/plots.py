@@ -77,13 +77,15 @@ def save(fig, path) -> str:
 
 def hand_paths(trajs: dict, *, targets=(), start=None, title: str = ""):
     """Hand paths of ``trajs`` {name: Trajectory}: a 3-D view and the x–y, x–z, y–z
-    projections [cm]; ``targets`` (k, 3) [m] drawn as numbered squares, ``start`` (3,)."""
+    projections [cm]; ``targets`` (positions (3,) [m] or poses (4, 4)) drawn as numbered
+    squares, ``start`` (3,)."""
     fig = Figure(figsize=(11, 8.5))
     ax3 = fig.add_subplot(2, 2, 1, projection="3d")
     planes = [(0, 1, "x", "y"), (0, 2, "x", "z"), (1, 2, "y", "z")]
     axes = [fig.add_subplot(2, 2, k + 2) for k in range(3)]
     styles = _styles(trajs)
-    targets = np.atleast_2d(np.asarray(targets, dtype=float)) if len(targets) else np.zeros((0, 3))
+    targets = [np.asarray(t, dtype=float) for t in targets]
+    targets = np.array([t[:3, 3] if t.shape == (4, 4) else t for t in targets]).reshape(-1, 3)
     for name, traj in trajs.items():
         x = traj.x * _CM
         ax3.plot(x[:, 0], x[:, 1], x[:, 2], label=name, lw=1.6, **styles[name])
@@ -144,7 +146,9 @@ def joints(trajs: dict, arm, *, title: str = "", switch_times=()):
         ax.set_ylim(ymin, ymax)
         ax.set_ylabel(f"{arm.joint_names[i]} [deg]")
         ax.grid(True, alpha=0.3)
-    for ax in axes[-1]:
+    for c in range(cols):  # the lowest visible panel of each column carries the time axis
+        ax = axes[max(r for r in range(rows) if r * cols + c < n), c]
+        ax.xaxis.set_tick_params(labelbottom=True)
         ax.set_xlabel("t [s]")
     axes.flat[0].legend(fontsize=8, loc="best")
     fig.suptitle(title or "joint angles (shaded: beyond the joint limits)")
