@@ -153,3 +153,15 @@ def test_start_outside_limits_is_rejected(arm):
     q0[3] = -0.5  # θ4 ≥ 0
     with pytest.raises(InvalidInput, match="q0"):
         min_jerk(arm, q0, q_goal=QG, duration=T, knots=10, cost="joint")
+
+
+def test_every_qp_backend_agrees_with_ipopt_under_an_active_bound(arm):
+    from planner.trajopt.qp import qp_solvers
+
+    v_max = 0.8 * 1.875 * np.max(np.abs(QG - Q0)) / T
+    ref = min_jerk(arm, Q0, q_goal=QG, duration=T, knots=20, cost="joint", v_max=v_max, solver="ipopt")
+    assert qp_solvers()
+    for backend in qp_solvers():
+        opt = min_jerk(arm, Q0, q_goal=QG, duration=T, knots=20, cost="joint", v_max=v_max, solver=backend)
+        assert opt.info["solver"] == backend
+        np.testing.assert_allclose(opt.q, ref.q, atol=1e-7)

@@ -31,6 +31,8 @@ from planner.trajopt.transcription import Layout
 __all__ = ["propagation", "solve_joint_qp", "qp_solvers"]
 
 _PREFERRED = ("daqp", "quadprog", "osqp")
+# OSQP's defaults (1e-3) are far too loose for a trajectory; the active-set solvers are exact.
+_OPTIONS = {"osqp": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 100000, "polishing": True}}
 
 
 def qp_solvers() -> list[str]:
@@ -86,6 +88,16 @@ def _infeasible(G, b, A, c, lb, ub) -> bool:
     return res.status == 2
 
 
+def _iterations(extras) -> int | None:
+    """Iterations a qpsolvers backend reports (quadprog, OSQP), else None (DAQP)."""
+    if not isinstance(extras, dict):
+        return None
+    if "iterations" in extras:
+        return int(np.ravel(extras["iterations"])[0])
+    info = extras.get("info")
+    return int(info.iter) if hasattr(info, "iter") else None
+
+
 def solve_joint_qp(layout: Layout, lb: np.ndarray, ub: np.ndarray, *, solver: str | None = None):
     """Solve the n joint QPs for the variable bounds (lb, ub) of
     :func:`planner.trajopt.transcription.bounds` (which hold q0, q_goal, the scaled
@@ -94,7 +106,9 @@ def solve_joint_qp(layout: Layout, lb: np.ndarray, ub: np.ndarray, *, solver: st
     Multipliers are those of the inequality rows, rescaled to the unscaled rows, signed
     (> 0 upper active, < 0 lower); at the last knot the end-condition multipliers, at
     the first 0 (q0 is substituted). Raises :class:`InfeasibleProblem` when the
-    constraints are empty, :class:`NotConverged` when the solver fails otherwise.
+    constraints are empty, :class:`NotConverged` when the solver fails otherwise. The
+    record's ``iterations`` sums over the joints, ``None`` when the backend does not
+    report them (DAQP).
     """
     from qpsolvers import Problem, solve_problem
 
@@ -112,7 +126,7 @@ def solve_joint_qp(layout: Layout, lb: np.ndarray, ub: np.ndarray, *, solver: st
     A = np.vstack([Gq[-1], Gv[-1], Ga[-1]])
     U = np.zeros((N, n))
     mult = np.zeros((4, K, n))
-    iterations, elapsed = 0, 0.0
+    iterations, elapsed = None, 0.0
     for j in range(n):
         q0j = LB[0, 0, j]
         G, b, labels = _rows(Gq, Gv, Ga, q0j, LB[0, 1, j], UB[0, 1, j], UB[1, 1, j], UB[2, 1, j])
@@ -120,7 +134,7 @@ def solve_joint_qp(layout: Layout, lb: np.ndarray, ub: np.ndarray, *, solver: st
         box = (np.full(N, -jb[j]), np.full(N, jb[j])) if np.isfinite(jb[j]) else (None, None)
         problem = Problem(2.0 * layout.h * np.eye(N), np.zeros(N), G, b, A, c, *box)
         start = time.perf_counter()
-        sol = solve_problem(problem, solver=solver)
+        sol = solve_problem(problem, solver=solver, **_OPTIONS.get(solver, {}))
         elapsed += time.perf_counter() - start
         if not sol.found or sol.x is None:
             if _infeasible(G, b, A, c, *box):
@@ -137,7 +151,8 @@ def solve_joint_qp(layout: Layout, lb: np.ndarray, ub: np.ndarray, *, solver: st
                 solver=solver,
             )
         U[:, j] = sol.x
-        iterations += int(sol.extras.get("iter", 0)) if isinstance(sol.extras, dict) else 0
+        count = _iterations(sol.extras)
+        iterations = None if count is None or (j and iterations is None) else (iterations or 0) + count
         if sol.z is not None:
             for (block, k, sign, scale), z in zip(labels, sol.z, strict=True):
                 mult[("q", "qd", "qdd").index(block), k, j] += sign * scale * z
