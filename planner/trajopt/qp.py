@@ -24,6 +24,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import scipy.sparse as sp
 
 from planner.errors import InfeasibleProblem, InvalidInput, NotConverged
 from planner.trajopt.transcription import Layout
@@ -132,7 +133,10 @@ def solve_joint_qp(layout: Layout, lb: np.ndarray, ub: np.ndarray, *, solver: st
         G, b, labels = _rows(Gq, Gv, Ga, q0j, LB[0, 1, j], UB[0, 1, j], UB[1, 1, j], UB[2, 1, j])
         c = np.array([LB[0, -1, j] - q0j, 0.0, 0.0])
         box = (np.full(N, -jb[j]), np.full(N, jb[j])) if np.isfinite(jb[j]) else (None, None)
-        problem = Problem(2.0 * layout.h * np.eye(N), np.zeros(N), G, b, A, c, *box)
+        mats = (2.0 * layout.h * np.eye(N), G, A)
+        if solver == "osqp":  # the sparse solver wants sparse matrices
+            mats = tuple(sp.csc_matrix(M) for M in mats)
+        problem = Problem(mats[0], np.zeros(N), mats[1], b, mats[2], c, *box)
         start = time.perf_counter()
         sol = solve_problem(problem, solver=solver, **_OPTIONS.get(solver, {}))
         elapsed += time.perf_counter() - start
