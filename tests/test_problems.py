@@ -3,8 +3,10 @@ file, the key and what was expected."""
 
 from __future__ import annotations
 
+import fnmatch
 import os
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -231,3 +233,17 @@ def test_shipped_names_resolve_from_any_directory(tmp_path, monkeypatch):
         assert os.path.isfile(p.path)
     with pytest.raises(pl.ProblemFileError, match="no shipped problem"):
         pl.problems.load("elsewhere/hoap2_central_reach.toml")
+
+
+def test_every_shipped_file_is_package_data():
+    """pyproject's package-data patterns cover every file of problems/ (so a plain
+    ``pip install .`` ships them), and the package's data folder is that directory."""
+    root = Path(__file__).resolve().parent.parent
+    config = files.tomllib.loads((root / "pyproject.toml").read_text())
+    patterns = config["tool"]["setuptools"]["package-data"]["planner.problems"]
+    files = sorted(p.name for p in (root / "problems").iterdir() if p.is_file())
+    assert files, "problems/ is empty"
+    for name in files:
+        assert any(fnmatch.fnmatch(f"data/{name}", pat) for pat in patterns), f"{name} would not be installed"
+    data = Path(pl.problems.__file__).resolve().parent / "data"
+    assert data.resolve() == (root / "problems").resolve()
