@@ -241,9 +241,9 @@ def test_every_shipped_file_is_package_data():
     root = Path(__file__).resolve().parent.parent
     config = files.tomllib.loads((root / "pyproject.toml").read_text())
     patterns = config["tool"]["setuptools"]["package-data"]["planner.problems"]
-    files = sorted(p.name for p in (root / "problems").iterdir() if p.is_file())
-    assert files, "problems/ is empty"
-    for name in files:
+    names = sorted(p.name for p in (root / "problems").iterdir() if p.is_file())
+    assert names, "problems/ is empty"
+    for name in names:
         assert any(fnmatch.fnmatch(f"data/{name}", pat) for pat in patterns), f"{name} would not be installed"
     data = Path(pl.problems.__file__).resolve().parent / "data"
     assert data.resolve() == (root / "problems").resolve()
