@@ -85,7 +85,7 @@ def test_unreachable_and_errors():
     )
     h = (arm.upper - arm.lower) / 29
     assert d - (0.23 * (h[0] + h[1] + h[2]) + 0.13 * h[3]) / 2 > 0
-    with pytest.raises(pl.Unreachable, match="only outside the joint limits.*SAA"):
+    with pytest.raises(pl.Unreachable, match="SAA.*reachable only outside the joint limits"):
         pl.ik.solve_numeric(arm, target, np.zeros(4))
     with pytest.raises(pl.InvalidInput, match="target"):
         pl.ik.solve_numeric(arm, [1.0, 0.0], np.zeros(4))

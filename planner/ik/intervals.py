@@ -106,6 +106,24 @@ def closed_form_breakpoints(lengths, lower, upper, w) -> np.ndarray:
     return np.unique(np.array(pts))
 
 
+def _closed_form_ok(lengths, lower, upper, w, th1: float) -> bool:
+    """Reach, θ2 and θ4 limits hold at θ1 for at least one branch (θ1 inside its limits)."""
+    ls, lu, lf = lengths
+    wx, wy, wz = (float(v) for v in w)
+    c1, s1 = math.cos(th1), math.sin(th1)
+    vx, vy = wx - ls * c1, wy - ls * s1
+    d2 = vx * vx + vy * vy + wz * wz
+    c4 = (d2 - lu * lu - lf * lf) / (2.0 * lu * lf)
+    a_, b_ = c1 * wx + s1 * wy - ls, -wz
+    rr = math.hypot(a_, b_)
+    k = (d2 + lu * lu - lf * lf) / (2.0 * lu)
+    if rr == 0.0 or abs(k) > rr or c4 > 1.0 or math.acos(max(c4, -1.0)) > upper[3] + LIMIT_TOL:
+        return False
+    gamma, delta = math.atan2(b_, a_), math.acos(k / rr)
+    lo2, hi2 = float(lower[1]), float(upper[1])
+    return any(lo2 + (t - lo2) % (2.0 * math.pi) <= hi2 for t in (gamma + delta, gamma - delta))
+
+
 def _quadratic_roots(a2: float, a1: float, a0: float) -> list[float]:
     scale = max(abs(a2), abs(a1), abs(a0))
     if scale == 0.0:
@@ -142,7 +160,11 @@ def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN, window=Non
     step = (upper[0] - lower[0]) / n_scan
     pieces = [bps[:1]]
     for a, b in zip(bps[:-1], bps[1:], strict=True):
-        m = max(3, int(math.ceil((b - a) / step)))
+        # between two closed-form events reach, θ2 and θ4 feasibility is constant: a piece
+        # that fails them at its midpoint keeps only that midpoint and its ends on the grid
+        m = 2
+        if _closed_form_ok(lengths, lower, upper, w, 0.5 * (a + b)):
+            m = max(3, int(math.ceil((b - a) / step)))
         pieces.append(np.linspace(a, b, m + 1)[1:])
     theta = np.concatenate(pieces)
     q, exists, inlim, margin = solve_arrays(lengths, lower, upper, w, R, theta, margins=True)
@@ -157,71 +179,67 @@ def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN, window=Non
 
 
 def _hidden_windows(lengths, lower, upper, w, R, theta, base_ok, margin) -> np.ndarray:
-    """θ1 values where feasibility differs from both grid neighbours, found with the margins.
+    """θ1 values where feasibility differs from both ends of their grid cell.
 
     ``margin`` (M, 2, 4) holds the signed distances of θ3, θ5, θ6, θ7 to their ranges
-    (continuous in θ1). Feasibility can change twice between grid points only if
+    (continuous in θ1). With S_j the largest change of margin j over the cell and its two
+    neighbours (a local Lipschitz estimate), a cell is searched when
 
-    * (a) the two ends are infeasible and violate disjoint sets of joints (each violation
-      ends inside the cell), or a violated joint's margin has a grid maximum that could
-      rise to 0 within a cell — a hidden feasible window; or
-    * (b) the two ends are feasible and a joint's margin has a grid minimum that could
-      fall to 0 within a cell — a hidden infeasible dip.
+    * both ends are infeasible and every joint violated at an end could rise to 0 inside
+      it, max(m_j at the ends) + 2 S_j ≥ 0 — a hidden feasible window; or
+    * both ends are feasible and some joint could fall to 0 inside it,
+      min(m_j at the ends) − 2 S_j ≤ 0 — a hidden infeasible dip.
 
-    "Could reach 0": the value plus (minus) twice its larger difference to the
-    neighbours crosses 0 (for a smooth extremum the excursion within a cell is at most
-    that difference). The brackets are searched for the extremum of the smallest margin
-    by vectorized 33-point sections; returns the θ1 values found (added to the grid).
+    The search (:func:`_section_search`) maximizes the smallest margin (windows) or its
+    negative (dips) by vectorized 33-point sections; returns the θ1 values found.
     """
-    found = []
+    brackets = []  # (lo, hi, branch, sign) of every cell to search
     for s in (0, 1):
-        mj = np.where(base_ok[:, s, None], margin[:, s], np.nan)  # (M, 4)
-        viol = mj < 0
-        bad = viol.any(axis=1) & base_ok[:, s]
-        good = ~viol.any(axis=1) & base_ok[:, s]
-        i = np.flatnonzero(bad[:-1] & bad[1:] & ~(viol[:-1] & viol[1:]).any(axis=1))
-        left, mid, right = mj[:-2], mj[1:-1], mj[2:]
+        m = np.where(base_ok[:, s, None], margin[:, s], np.nan)  # (M, 4)
+        d = np.abs(np.diff(m, axis=0))  # (M − 1, 4) change over each cell
+        dpad = np.concatenate([d[:1], d, d[-1:]], axis=0)
         with np.errstate(invalid="ignore"):
-            peak = (mid < 0) & (mid >= left) & (mid >= right)
-            peak &= mid + 2.0 * np.maximum(mid - left, mid - right) >= 0
-            dip = (mid > 0) & (mid <= left) & (mid <= right)
-            dip &= mid - 2.0 * np.maximum(left - mid, right - mid) <= 0
-        k_peak = np.flatnonzero(peak.any(axis=1) & bad[1:-1]) + 1
-        k_dip = np.flatnonzero(dip.any(axis=1) & good[1:-1]) + 1
-        for a, b, sign in (
-            (
-                np.concatenate([theta[i], theta[k_peak - 1]]),
-                np.concatenate([theta[i + 1], theta[k_peak + 1]]),
-                1.0,
-            ),
-            (theta[k_dip - 1], theta[k_dip + 1], -1.0),
-        ):
-            if a.size:
-                found.append(_section_search(lengths, lower, upper, w, R, a, b, s, sign))
-    return np.concatenate(found) if found else np.empty(0)
+            S = np.fmax(np.fmax(dpad[:-2], dpad[1:-1]), dpad[2:])  # (M − 1, 4)
+            lo_end, hi_end = np.fmin(m[:-1], m[1:]), np.fmax(m[:-1], m[1:])
+            both = base_ok[:-1, s] & base_ok[1:, s]
+            feas = ~(m < 0).any(axis=1)
+            viol_any = (m[:-1] < 0) | (m[1:] < 0)
+            window = both & ~feas[:-1] & ~feas[1:] & np.all(~viol_any | (hi_end + 2 * S >= 0), axis=1)
+            dip = both & feas[:-1] & feas[1:] & np.any(lo_end - 2 * S <= 0, axis=1)
+        for cells, sign in ((np.flatnonzero(window), 1.0), (np.flatnonzero(dip), -1.0)):
+            brackets += [(theta[c], theta[c + 1], s, sign) for c in cells]
+    if not brackets:
+        return np.empty(0)
+    a, b, br, sg = (np.array(x) for x in zip(*brackets, strict=True))
+    return _section_search(lengths, lower, upper, w, R, a, b, br.astype(int), sg)
 
 
-def _section_search(lengths, lower, upper, w, R, a, b, s, sign) -> np.ndarray:
-    """Maximize sign × (smallest margin) in brackets [a, b] until a point whose feasibility
-    is the opposite of the brackets' ends appears; returns those points."""
+def _section_search(lengths, lower, upper, w, R, a, b, br, sign) -> np.ndarray:
+    """Maximize v = sign × (smallest margin) of branch br over brackets [a, b] (all arrays,
+    one vectorized evaluation per round) until a point of the opposite feasibility (v ≥ 0)
+    appears, or the samples show v cannot reach 0 (their maximum plus twice its change to
+    the neighbouring samples is < 0); returns those points."""
     frac = np.linspace(0.0, 1.0, _SECTIONS)
-    rows = np.arange(len(a))
-    want = sign > 0  # looking for feasible points (sign +1) or infeasible ones (sign −1)
+    hits = []
     for _ in range(_MAX_ROUNDS):
+        if not a.size:
+            break
+        rows = np.arange(len(a))
         pts = a[:, None] + (b - a)[:, None] * frac
         _, ex, il, mg = solve_arrays(lengths, lower, upper, w, R, pts, margins=True)
-        feas = ex[..., s] & il[..., s, :].all(axis=-1)
-        hit = feas == want
-        done = hit.any(axis=1)
-        if done.all() or np.max(b - a) < _BRACKET_TOL:
-            break
-        val = np.where(
-            ex[..., s] & il[..., s, _CLOSED].all(axis=-1), sign * mg[..., s, :].min(axis=-1), -np.inf
-        )
+        ex, il, mg = ex[rows, :, br], il[rows, :, br], mg[rows, :, br]  # the bracket's branch
+        feas = ex & il.all(axis=-1)
+        hit = feas == (sign > 0)[:, None]  # feasible points for windows, infeasible for dips
+        hits.append(pts[hit])
+        val = np.where(ex & il[..., _CLOSED].all(axis=-1), sign[:, None] * mg.min(axis=-1), -np.inf)
         j = np.argmax(val, axis=1)
-        a = np.where(done, a, pts[rows, np.maximum(j - 1, 0)])
-        b = np.where(done, b, pts[rows, np.minimum(j + 1, _SECTIONS - 1)])
-    return pts[hit]
+        jl, jr = np.maximum(j - 1, 0), np.minimum(j + 1, _SECTIONS - 1)
+        with np.errstate(invalid="ignore"):
+            steps = np.abs(np.stack([val[rows, j] - val[rows, jl], val[rows, jr] - val[rows, j]]))
+        change = np.max(np.where(np.isfinite(steps), steps, 0.0), axis=0)
+        live = ~hit.any(axis=1) & (val[rows, j] + 2.0 * change >= 0) & (b - a > _BRACKET_TOL)
+        a, b, br, sign = pts[rows, jl][live], pts[rows, jr][live], br[live], sign[live]
+    return np.concatenate(hits) if hits else np.empty(0)
 
 
 def _refine(lengths, lower, upper, w, R, theta, ok, s) -> list[tuple[float, float]]:

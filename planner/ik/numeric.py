@@ -231,7 +231,7 @@ def solve_numeric(
     *,
     tol: float = 1e-10,
     max_iter: int = 100,
-    restarts: int = 20,
+    restarts: int = 50,
     seed: int = 0,
     solver: str | None = None,
     closed_form: bool = True,
@@ -332,7 +332,8 @@ def solve_numeric(
         if not arm.lower[j] <= wrapped[j] <= arm.upper[j]
     ]
     raise Unreachable(
-        f"the target {kind} is reachable by {arm.name} only outside the joint limits: no in-limit "
-        f"configuration was found from q0 and {restarts} random restarts (smallest error "
-        f"{best_err:.3g}); a solution without limits has " + ", ".join(over)
+        f"no configuration within the joint limits of {arm.name} was found for the target {kind} "
+        f"(from q0 and {restarts} random restarts, smallest error {best_err:.3g}), while without "
+        "limits it is reached with " + ", ".join(over) + ": the target is reachable only outside "
+        "the joint limits, or within them in a region the local search did not find (raise restarts)"
     )
