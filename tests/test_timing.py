@@ -70,6 +70,7 @@ def test_trajectory_input_and_hand_positions():
         dict(path=np.array([[0.0], [1.0]]), v_max=1.0, a_max=[1.0, 2.0]),
         dict(path=np.array([[0.0], [np.nan]]), v_max=1.0, a_max=1.0),
         dict(path=np.array([[0.0], [1.0]]), v_max=1.0, a_max=1.0, dt=0.0),
+        dict(path=np.array([[0.0], [1.0]]), v_max=1.0, a_max=1.0, dt="fast"),
     ],
 )
 def test_bad_input(kwargs):
@@ -104,3 +105,16 @@ def test_exact_sampler_matches_toppras_constant_acceleration_trajectory():
     np.testing.assert_allclose(q[inner], reference(t[inner]), atol=1e-9)
     np.testing.assert_allclose(qd[inner], reference(t[inner], 1), atol=1e-7)
     np.testing.assert_allclose(qdd[inner], reference(t[inner], 2), atol=1e-6)
+
+
+def test_dense_optimizer_output_retimes_to_the_trapezoid():
+    """A min_jerk path is a straight line in joint space (the quintic scales Δq): its
+    fastest timing is the slowest joint's trapezoid L/v + v/a, L = max |Δq_j|."""
+    arm = pl.robots.armar7()
+    q0 = np.array([0.2, 0.3, -0.5, 1.2, 1.0, 0.1, 0.0])
+    q1 = np.array([0.5, 0.1, -0.8, 0.9, 1.5, -0.1, 0.2])
+    opt = pl.trajopt.min_jerk(arm, q0, q_goal=q1, duration=1.2, knots=30, cost="joint", dt=0.01)
+    timed = retime(opt, v_max=0.5, a_max=2.0, arm=arm)
+    L = np.max(np.abs(q1 - q0))
+    assert timed.info["duration"] == pytest.approx(L / 0.5 + 0.5 / 2.0, rel=0.01)
+    np.testing.assert_allclose(timed.q[-1], q1, atol=1e-9)

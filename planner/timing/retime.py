@@ -109,14 +109,14 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
     Q = _waypoints(path)
     n = Q.shape[1]
     v_max, a_max = _limit(v_max, n, "v_max"), _limit(a_max, n, "a_max")
-    if not (np.ndim(dt) == 0 and np.isfinite(dt) and dt > 0):
+    if isinstance(dt, (str, bytes)) or np.ndim(dt) != 0 or not (np.isfinite(float(dt)) and dt > 0):
         raise InvalidInput(f"dt must be a positive number of seconds, got {dt!r}")
     if arm is not None and arm.n != n:
         raise InvalidInput(f"arm has {arm.n} joints but the path has {n}")
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Q, axis=0), axis=1))])
     ss /= ss[-1]
     spline = ta.SplineInterpolator(ss, Q)
-    grid = np.linspace(0.0, 1.0, max(100, 10 * Q.shape[0]) + 1)
+    grid = np.linspace(0.0, 1.0, min(max(100, 10 * Q.shape[0]), 1000) + 1)
     scale_v, scale_a = 1.0, 1.0
     start = time.perf_counter()
     rounds = 0
