@@ -199,3 +199,12 @@ def test_check_exits_1_on_an_unmet_expectation(tmp_path, capsys):
     assert "FAIL small/joint: optimality gap" in captured.out
     assert captured.err.startswith("planner: 1 expectation(s) not met: small/joint: optimality gap")
     assert (out / "report.md").is_file()  # the report is still written, atomically
+
+
+@pytest.mark.parametrize("args", [["compare", "--bogus"], [], ["run"]])
+def test_usage_errors_one_line_exit_2(capsys, args):
+    with pytest.raises(SystemExit) as info:
+        main(args)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and err.startswith("planner: error: ") and "--help" in err
