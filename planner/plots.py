@@ -247,8 +247,9 @@ def bars(records: list, *, title: str = ""):
     if finite and max(finite) > 20:  # gaps spanning decades: linear near 0, log beyond 0.1
         b.set_xscale("symlog", linthresh=0.1)
     for k, g in enumerate(gaps):
+        text = "–" if not np.isfinite(g) else ("≈ 0" if abs(g) < 1e-3 else f"{g:.3g}")
         b.annotate(
-            "–" if not np.isfinite(g) else f"{g:.3g}",
+            text,
             (0 if not np.isfinite(g) else g, k),
             xytext=(3, -3),
             textcoords="offset points",
