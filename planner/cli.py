@@ -224,6 +224,9 @@ def main(argv=None) -> int:
     except PlannerError as exc:
         print(f"planner: solve failed: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
         return 1
+    except BrokenPipeError:  # stdout closed early (e.g. `planner list | head`): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except OSError as exc:
         print(f"planner: error: cannot write output: {_one_line(exc)}", file=sys.stderr)
         return 1
