@@ -154,6 +154,13 @@ BAD = [
         "needs the closed-form IK",
     ),
     ('name = "hybrid-jla"', 'name = "h"\nkind = "humanlike"', "controller[0].kind", "armar7"),
+    (
+        'name = "hybrid-jla"',
+        'name = "hybrid-jla"\nprojection = "qp"\nsolver = "bogus"',
+        "controller[0]",
+        "unknown QP solver",
+    ),
+    ('name = "hybrid-jla"', 'name = "hybrid-jla"\nalpha = 2.0', "controller[0]", "alpha must lie in"),
     ("a_max = 20.0", "", "limits.a_max", "both"),
     ("v_max = 3.0", "v_max = [3.0, 3.0]", "limits.v_max", "a list of 4 numbers"),
     ("v_max = 3.0", "v_max = 0.0", "limits.v_max", "> 0"),

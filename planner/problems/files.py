@@ -449,6 +449,19 @@ def _controllers(root: _Table, arm) -> list[Controller]:
     return out
 
 
+def _check_controllers(root: _Table, arm, controllers: list, dt: float) -> None:
+    """Build each VITE controller once, so that a value the controller refuses (an unknown
+    QP solver, α > 1, …) is reported now, naming the controller, not mid-run."""
+    from planner.control import MultiReferential
+
+    for i, c in enumerate(controllers):
+        if c.kind == "vite":
+            try:
+                MultiReferential(arm, c.mode, dt=dt, **c.options)
+            except InvalidInput as exc:
+                root.fail(f"controller[{i}]", "", reason=f"controller {c.name!r}: {exc}")
+
+
 def _follow(table: _Table) -> tuple[np.ndarray, float]:
     """Hand poses along ``waypoints`` [m] at constant orientation ``rpy_deg``, each segment
     a Flash–Hogan minimum-jerk profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ lasting ``segment_time``
@@ -587,6 +600,7 @@ def load(path) -> Problem:
         Controller(c.name, c.kind, c.mode, {**shared, **c.options}) if c.kind == "vite" else c
         for c in controllers
     ]
+    _check_controllers(root, arm, controllers, dt)
     if follow_poses is not None and any(c.kind != "follow" for c in controllers):
         root.fail("controller", "", reason="a [follow] problem takes controllers of kind 'follow' only")
     if follow_poses is None and any(c.kind == "follow" for c in controllers):
