@@ -129,3 +129,33 @@ def test_assembled_hessian_matches_automatic_differentiation(terminal):
     H_auto = np.triu(np.asarray(ca.densify(auto(x, p, lam_f, lam_g))))
     H_ours = np.asarray(ca.densify(nlp.hess_lag(x, p, lam_f, lam_g)))
     np.testing.assert_allclose(H_ours, H_auto, rtol=1e-9, atol=1e-9 * np.max(np.abs(H_auto)))
+
+
+@pytest.mark.parametrize("robot", ["armar7", "hoap2"])
+def test_taylor_mode_hand_jerk_matches_nested_derivatives_of_fk(robot):
+    """x''' by the Taylor-mode chain equals d³/dε³ of fk_symbolic along q + vε + aε²/2 + uε³/6
+    (three nested CasADi derivatives of the 4×4 chain product), and a central finite
+    difference of the numeric FK."""
+    import casadi as ca
+
+    from planner.trajopt.nlp import _hand_jerk_function
+
+    arm = getattr(pl.robots, robot)()
+    n = arm.n
+    eps = ca.SX.sym("eps")
+    args = [ca.SX.sym(name, n) for name in "qvau"]
+    curve = args[0] + args[1] * eps + args[2] * eps**2 / 2 + args[3] * eps**3 / 6
+    x = arm.fk_symbolic(curve)[:3, 3]
+    d3 = ca.jacobian(ca.jacobian(ca.jacobian(x, eps), eps), eps)
+    nested = ca.Function("nested", args, [ca.substitute(d3, eps, 0)])
+    taylor = _hand_jerk_function(arm)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q, v, a, u = rng.uniform(arm.lower, arm.upper), *rng.normal(size=(3, n))
+        expected = np.asarray(nested(q, v, a, u)).ravel()
+        got = np.asarray(taylor(q, v, a, u)).ravel()
+        np.testing.assert_allclose(got, expected, rtol=1e-10, atol=1e-12)
+        e = 1e-2
+        pos = [arm.position(q + v * s + a * s**2 / 2 + u * s**3 / 6) for s in (-2 * e, -e, e, 2 * e)]
+        fd = (pos[3] - 2 * pos[2] + 2 * pos[1] - pos[0]) / (2 * e**3)
+        np.testing.assert_allclose(fd, expected, atol=1e-3 * max(1.0, np.max(np.abs(expected))))

@@ -12,14 +12,16 @@ physical value is T⁻⁵ times it):
   null-space motions with 80× the joint jerk whose hand jerk the midpoints miss.
 
 The hand jerk is exact for the piecewise-cubic q(s): with the interval's polynomial
-state at the Gauss node (q, q', q''), and x(ε) = p(q + q'ε + q''ε²/2 + uε³/6) through
-``arm.fk_symbolic``, x''' = d³x/dε³ at ε = 0 (CasADi forward differentiation).
+state at the Gauss node (q, q', q''), and x(ε) = p(q + q'ε + q''ε²/2 + uε³/6) (the chain
+of ``arm.fk_symbolic``), x''' = d³x/dε³ at ε = 0, by truncated Taylor series carried
+through the chain (:func:`_hand_jerk_function`; tested against nested CasADi derivatives).
 
 IPOPT gets the exact Hessian of the Lagrangian, assembled from 4n × 4n blocks (the hand
 cost of interval k depends only on (q_k, q'_k, q''_k, u_k)) instead of CasADi's
 automatic Hessian of the whole graph: the same values (tested), a build of ~0.5 s
 instead of ~30 s at 50 knots on ARMAR, and ~1.5× faster iterations. The per-interval
-Hessian (~6·10⁵ SX instructions for ARMAR) is still what an iteration costs.
+Hessian (~1.05·10⁵ SX instructions for ARMAR with the Taylor-mode jerk, ~6·10⁵ with
+nested derivatives of ``fk_symbolic``) is still what an iteration costs.
 
 Terminal conditions: ``"q"`` (final configuration fixed by bounds, no constraint),
 ``"position"`` p(q_{K−1}) = target, or ``"pose"``: position and the orientation error
@@ -54,17 +56,63 @@ _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed")
 
 
+def _series_product(a, b):
+    """Cauchy product of two Taylor series (coefficient lists of length 4), truncated at ε³."""
+    return [sum(a[i] * b[k - i] for i in range(k + 1)) for k in range(4)]
+
+
+def _series_rotate(M, p):
+    """A constant 3 × 3 matrix M times a 3-vector of Taylor series p (zero entries skipped)."""
+    return [[sum(M[r, c] * p[c][k] for c in range(3) if M[r, c] != 0.0) for k in range(4)] for r in range(3)]
+
+
 def _hand_jerk_function(arm):
     """CasADi Function (q, q', q'', u) → x''' (3,), exact third derivative of the hand
-    position along q + q'ε + q''ε²/2 + uε³/6 at ε = 0."""
+    position along c(ε) = q + q'ε + q''ε²/2 + uε³/6 at ε = 0, by Taylor-mode arithmetic.
+
+    The tip point is carried from the tip to the base through the chain of
+    ``arm.fk_symbolic``: p ← M_j (Rot(k_j, c_j(ε)) p) with Rot p = p + sin c (k×p) +
+    (1 − cos c) k×(k×p) (prismatic: p ← M_j (p + k_j c_j(ε))), every quantity a series
+    Σ_{m≤3} p_m ε^m; sin and cos of θ(ε) = Σ θ_m ε^m by the recurrences
+    s_m = (1/m) Σ_{i=1..m} i θ_i c_{m−i}, c_m = −(1/m) Σ_{i=1..m} i θ_i s_{m−i}. Then
+    x''' = 3! p_3. ~830 SX instructions for ARMAR, against ~4 200 for three nested CasADi
+    derivatives of ``fk_symbolic``, and a ~6× cheaper interval Hessian.
+    """
     import casadi as ca
 
     n = arm.n
     q, v, a, u = (ca.SX.sym(name, n) for name in ("q", "v", "a", "u"))
-    eps = ca.SX.sym("eps")
-    x = arm.fk_symbolic(q + v * eps + a * eps**2 / 2 + u * eps**3 / 6)[:3, 3]
-    d3 = ca.jacobian(ca.jacobian(ca.jacobian(x, eps), eps), eps)
-    return ca.Function("hand_jerk", [q, v, a, u], [ca.substitute(d3, eps, 0)])
+    tip = arm.tip_placement
+    p = [[ca.SX(tip[r, 3]), 0.0, 0.0, 0.0] for r in range(3)]
+    for j in range(n - 1, -1, -1):
+        joint = arm.joints[j]
+        theta = [q[j], v[j], a[j] / 2, u[j] / 6]
+        if joint.revolute:
+            s, c = [ca.sin(theta[0])], [ca.cos(theta[0])]
+            for m in range(1, 4):
+                s.append(sum(i * theta[i] * c[m - i] for i in range(1, m + 1)) / m)
+                c.append(-sum(i * theta[i] * s[m - i] for i in range(1, m + 1)) / m)
+            k = joint.axis
+            K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+            kp = _series_rotate(K, p)
+            kkp = _series_rotate(K, kp)
+            one_minus_c = [1.0 - c[0]] + [-cm for cm in c[1:]]
+            p = [
+                [
+                    pm + sm + cm
+                    for pm, sm, cm in zip(
+                        p[r], _series_product(s, kp[r]), _series_product(one_minus_c, kkp[r]), strict=True
+                    )
+                ]
+                for r in range(3)
+            ]
+        else:
+            p = [[p[r][m] + joint.axis[r] * theta[m] for m in range(4)] for r in range(3)]
+        M = joint.placement
+        p = _series_rotate(M[:3, :3], p)
+        for r in range(3):
+            p[r][0] = p[r][0] + M[r, 3]
+    return ca.Function("hand_jerk", [q, v, a, u], [6.0 * ca.vertcat(*[p[r][3] for r in range(3)])])
 
 
 def _terminal_function(arm, terminal: str):
