@@ -118,3 +118,29 @@ def test_dense_optimizer_output_retimes_to_the_trapezoid():
     L = np.max(np.abs(q1 - q0))
     assert timed.info["duration"] == pytest.approx(L / 0.5 + 0.5 / 2.0, rel=0.01)
     np.testing.assert_allclose(timed.q[-1], q1, atol=1e-9)
+
+
+def test_duration_is_near_the_fine_grid_optimum():
+    """The dilated timing is feasible on its samples and within 2 % of TOPP-RA's duration on
+    a 20× finer grid (which approaches the true time optimum from below). On this path the
+    120-point grid predicts a dilation k ≈ 1.05, 6 % over the optimum: retime re-solves."""
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    rng = np.random.default_rng(3)
+    W = np.cumsum(rng.normal(scale=0.3, size=(10, 5)), axis=0)
+    v_max, a_max = rng.uniform(0.5, 2.0, 5), rng.uniform(1.0, 5.0, 5)
+    timed = retime(W, v_max=v_max, a_max=a_max)
+    assert np.all(np.max(np.abs(timed.qd), axis=0) <= v_max * 1.005)
+    assert np.all(np.max(np.abs(timed.qdd), axis=0) <= a_max * 1.005)
+    ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(W, axis=0), axis=1))])
+    path = ta.SplineInterpolator(ss / ss[-1], W)
+    limits = [
+        constraint.JointVelocityConstraint(np.column_stack([-v_max, v_max])),
+        constraint.JointAccelerationConstraint(np.column_stack([-a_max, a_max])),
+    ]
+    fine = algo.TOPPRA(limits, path, gridpoints=np.linspace(0.0, 1.0, 2401))
+    T_fine = fine.compute_trajectory(0.0, 0.0).duration
+    assert T_fine * 0.995 <= timed.duration <= T_fine * 1.02
+    assert timed.info["time_dilation"] >= 1.0 and timed.info["solves"] == 2

@@ -7,14 +7,25 @@ Pham 2018) finds the fastest rest-to-rest s(t) with, per joint j,
     |q̇_j| = |q'_j(s) ṡ| ≤ v_max,j,    |q̈_j| = |q'_j(s) s̈ + q''_j(s) ṡ²| ≤ a_max,j,
 
 imposed at the gridpoints only, so the time-parametrized output overshoots between
-them. :func:`retime` evaluates the solution exactly (constant path acceleration on each
-grid segment, as toppra's ``ParametrizeConstAccel``) at every sample, checks both
-limits there, and re-solves with the limits scaled down by the observed overshoot and a
-grid twice as fine, until both hold to 0.5 %.
+them. :func:`retime` solves once on a grid of ≥ 120 points (TOPP-RA's cost is linear in
+them) and evaluates the solution exactly (constant path acceleration on each grid
+segment, as toppra's ``ParametrizeConstAccel``). An overshoot r_v = max |q̇_j|/v_max,j,
+r_a = max |q̈_j|/a_max,j > 1 (predicted at 16 path points per segment, then checked on
+every returned sample) is removed by a uniform time dilation t → k t,
+k = max(r_v, √r_a)·(1 + 10⁻³): ṡ → ṡ/k and s̈ → s̈/k² on every segment scale every q̇ by
+1/k and every q̈ by 1/k² exactly, so the dilated profile is within the limits wherever
+the solved one overshot by at most r. The samples are verified again and dilated again
+if needed, until both limits hold to 0.5 %. A predicted k > 1.03 first re-solves once
+on a grid 4× as fine (the overshoot shrinks with the segment length). The price is a
+duration k × the grid optimum's (k ≈ 1.02 on 10 random waypoints; k = 1 on straight
+joint-space paths, where q'' = 0 and nothing overshoots), against re-solving with
+globally tightened limits (two solves, and about as long a duration: 7.52 s against
+7.44 s in ``benchmarks/trajopt.py``).
 """
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -27,6 +38,8 @@ __all__ = ["retime"]
 
 _TOL = 0.005
 _ROUNDS = 8
+_GRID = 120
+_RESOLVE = 1.03
 
 
 def _waypoints(path) -> np.ndarray:
@@ -48,6 +61,19 @@ def _limit(value, n: int, name: str) -> np.ndarray:
     return arr
 
 
+def _spline_derivatives(spline, s: np.ndarray):
+    """q(s), q'(s), q''(s) (M, n) of toppra's cubic spline in one pass over its pieces
+    (scipy ``CubicSpline`` coefficients c (4, pieces, n), local variable σ = s − x_i)."""
+    cs = spline.cspl
+    i = np.clip(np.searchsorted(cs.x, s, side="right") - 1, 0, len(cs.x) - 2)
+    sig = (s - cs.x[i])[:, None]
+    c3, c2, c1, c0 = cs.c[0, i], cs.c[1, i], cs.c[2, i], cs.c[3, i]
+    q = ((c3 * sig + c2) * sig + c1) * sig + c0
+    dq = (3.0 * c3 * sig + 2.0 * c2) * sig + c1
+    ddq = 6.0 * c3 * sig + 2.0 * c2
+    return q, dq, ddq
+
+
 def _sample(spline, grid: np.ndarray, sd: np.ndarray, dt: float):
     """Exact evaluation of the constant-path-acceleration timing through (s_i, ṡ_i).
 
@@ -65,10 +91,36 @@ def _sample(spline, grid: np.ndarray, sd: np.ndarray, dt: float):
     tau = t - t_grid[i]
     s_dot = sd[i] + sdd[i] * tau
     s = np.clip(grid[i] + sd[i] * tau + sdd[i] * tau**2 / 2, 0.0, 1.0)
-    dq, ddq = spline(s, 1), spline(s, 2)
+    q, dq, ddq = _spline_derivatives(spline, s)
     qd = dq * s_dot[:, None]
     qdd = dq * sdd[i][:, None] + ddq * (s_dot**2)[:, None]
-    return t, spline(s), qd, qdd
+    return t, q, qd, qdd
+
+
+def _peak_ratios(spline, grid: np.ndarray, sd: np.ndarray, v_max, a_max, points: int = 16):
+    """Peak |q̇_j| / v_max,j and |q̈_j| / a_max,j of the constant-path-acceleration timing,
+    evaluated at ``points`` equally spaced path positions per grid segment (ends included):
+    there ṡ² = ṡ_i² + 2 s̈_i (s − s_i) is linear in s, q̇ = q'(s) ṡ, q̈ = q'(s) s̈_i + q''(s) ṡ²."""
+    ds = np.diff(grid)
+    sdd = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
+    frac = np.linspace(0.0, 1.0, points)
+    s = (grid[:-1, None] + ds[:, None] * frac).ravel()
+    x = np.maximum((sd[:-1, None] ** 2 + 2.0 * (sdd * ds)[:, None] * frac).ravel(), 0.0)
+    _, dq, ddq = _spline_derivatives(spline, s)
+    qd = dq * np.sqrt(x)[:, None]
+    qdd = dq * np.repeat(sdd, points)[:, None] + ddq * x[:, None]
+    return float(np.max(np.abs(qd) / v_max)), float(np.max(np.abs(qdd) / a_max))
+
+
+@functools.lru_cache(maxsize=32)
+def _constraints(v_max: tuple, a_max: tuple):
+    """toppra's joint velocity and acceleration constraints (stateless, reused per limits)."""
+    import toppra.constraint as constraint
+
+    return (
+        constraint.JointVelocityConstraint(np.column_stack([-np.array(v_max), np.array(v_max)])),
+        constraint.JointAccelerationConstraint(np.column_stack([-np.array(a_max), np.array(a_max)])),
+    )
 
 
 def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
@@ -91,7 +143,8 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
         q, q̇, q̈ from the retimed spline; ``info``: duration [s], peak_jerk [rad/s³]
         (max over joints of |Δq̈| / dt on the samples), velocity_ratio and
         acceleration_ratio (max |q̇_j| / v_max,j and |q̈_j| / a_max,j, ≤ 1.005), rounds
-        (TOPP-RA solves), gridpoints, solve_time [s].
+        (verifications on the samples), solves (TOPP-RA), time_dilation k (≥ 1, the
+        duration over the grid optimum's), gridpoints, solve_time [s].
 
     Raises
     ------
@@ -104,7 +157,6 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
     """
     import toppra as ta
     import toppra.algorithm as algo
-    import toppra.constraint as constraint
 
     Q = _waypoints(path)
     n = Q.shape[1]
@@ -116,20 +168,13 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Q, axis=0), axis=1))])
     ss /= ss[-1]
     spline = ta.SplineInterpolator(ss, Q)
-    grid = np.linspace(0.0, 1.0, min(max(100, 10 * Q.shape[0]), 1000) + 1)
-    scale_v, scale_a = 1.0, 1.0
+    points = min(max(_GRID, 10 * Q.shape[0]), 1000)
     start = time.perf_counter()
-    rounds = 0
+    solves = 0
     while True:
-        rounds += 1
-        instance = algo.TOPPRA(
-            [
-                constraint.JointVelocityConstraint(np.column_stack([-v_max, v_max]) * scale_v),
-                constraint.JointAccelerationConstraint(np.column_stack([-a_max, a_max]) * scale_a),
-            ],
-            spline,
-            gridpoints=grid,
-        )
+        solves += 1
+        grid = np.linspace(0.0, 1.0, points + 1)
+        instance = algo.TOPPRA(list(_constraints(tuple(v_max), tuple(a_max))), spline, gridpoints=grid)
         _, sd, _ = instance.compute_parameterization(0.0, 0.0)
         if sd is None or not np.all(np.isfinite(sd)):
             raise InfeasibleProblem(
@@ -137,22 +182,30 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
                 status="infeasible",
                 solver="toppra",
             )
-        t, q, qd, qdd = _sample(spline, grid, np.maximum(sd, 0.0), dt)
+        sd = np.maximum(sd, 0.0)
+        # predicted overshoot (16 path points per segment): dilate before the dense sampling
+        ratio_v, ratio_a = _peak_ratios(spline, grid, sd, v_max, a_max)
+        dilation = max(1.0, max(ratio_v, np.sqrt(ratio_a)) * 1.001)
+        if dilation <= _RESOLVE or points >= 4 * _GRID:
+            break
+        points *= 4  # a large dilation: one more solve on a grid 4× as fine (overshoot ∝ Δs)
+    rounds = 0
+    while True:
+        rounds += 1
+        t, q, qd, qdd = _sample(spline, grid, sd / dilation, dt)
         ratio_v = float(np.max(np.abs(qd) / v_max))
         ratio_a = float(np.max(np.abs(qdd) / a_max))
         if ratio_v <= 1 + _TOL and ratio_a <= 1 + _TOL:
             break
         if rounds == _ROUNDS:
             raise NotConverged(
-                f"the retimed path still exceeds the limits after {_ROUNDS} TOPP-RA solves "
+                f"the retimed path still exceeds the limits after {_ROUNDS} corrections "
                 f"(velocity ×{ratio_v:.4f}, acceleration ×{ratio_a:.4f}); use fewer, smoother waypoints",
                 status="limits_violated",
                 solver="toppra",
             )
-        # overshoot between gridpoints: tighten by what was seen (to 0.1 % inside) and refine
-        scale_v *= min(1.0, 0.999 / ratio_v)
-        scale_a *= min(1.0, 0.999 / ratio_a)
-        grid = np.linspace(0.0, 1.0, 2 * (len(grid) - 1) + 1)
+        # overshoot between gridpoints: dilate time by what was seen (to 0.1 % inside)
+        dilation *= max(ratio_v, np.sqrt(ratio_a)) * 1.001
     T = float(t[-1])
     q[0], q[-1] = Q[0], Q[-1]
     h = t[1] - t[0]
@@ -161,7 +214,9 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
         "peak_jerk": float(np.max(np.abs(np.diff(qdd, axis=0)) / h)),
         "velocity_ratio": ratio_v,
         "acceleration_ratio": ratio_a,
+        "solves": solves,
         "rounds": rounds,
+        "time_dilation": dilation,
         "gridpoints": len(grid),
         "solve_time": time.perf_counter() - start,
         "solver": "toppra",
