@@ -10,7 +10,8 @@ vectorized NumPy FK (``arm.fk_batch``) of the same batch; and success rate and t
 * ``ArmarIK.nearest`` (closed form, exact global nearest to the seed),
 * ``planner.ik.solve_numeric`` (bounded LM + SQP, numeric path),
 * a Pinocchio CLIK loop — the classic Pinocchio inverse-kinematics example (damped least
-  squares on log6 of the frame error, DT = 0.1, damping 1e-12), with the joints clamped
+  squares on log6 of the frame error, DT = 0.1, damping 1e-12, ‖log6‖ < 1e-7, 1000
+  iterations), with the joints clamped
   to their limits and random restarts,
 * roboticstoolbox-python's ``ik_LM`` (C++ Levenberg–Marquardt, Chan's damping, joint
   limits on), when it is installed (``pip install planner[bench]``).
@@ -43,7 +44,7 @@ def _median_us(fn, args_list) -> float:
     return 1e6 * float(np.median(times))
 
 
-def _clik(arm, T, q0, *, eps=1e-10, it_max=1000, dt=0.1, damp=1e-12):
+def _clik(arm, T, q0, *, eps=1e-7, it_max=1000, dt=0.1, damp=1e-12):
     """The classic Pinocchio CLIK example for the tip frame, joints clamped to the limits."""
     model, data, fid = arm.model, arm.data, arm.frame_id
     target = pin.SE3(T[:3, :3].copy(), T[:3, 3].copy())
