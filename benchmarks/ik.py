@@ -11,8 +11,7 @@ vectorized NumPy FK (``arm.fk_batch``) of the same batch; and success rate and t
 * ``planner.ik.solve_numeric`` (bounded LM + SQP, numeric path),
 * a Pinocchio CLIK loop — the classic Pinocchio inverse-kinematics example (damped least
   squares on log6 of the frame error, DT = 0.1, damping 1e-12, ‖log6‖ < 1e-7, 1000
-  iterations), with the joints clamped
-  to their limits and random restarts,
+  iterations), with the joints clamped to their limits and 5 random restarts,
 * roboticstoolbox-python's ``ik_LM`` (C++ Levenberg–Marquardt, Chan's damping, joint
   limits on), when it is installed (``pip install planner[bench]``).
 
