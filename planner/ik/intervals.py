@@ -217,8 +217,8 @@ def _hidden_windows(lengths, lower, upper, w, R, theta, base_ok, margin) -> np.n
 def _section_search(lengths, lower, upper, w, R, a, b, br, sign) -> np.ndarray:
     """Maximize v = sign × (smallest margin) of branch br over brackets [a, b] (all arrays,
     one vectorized evaluation per round) until a point of the opposite feasibility (v ≥ 0)
-    appears, or the samples show v cannot reach 0 (their maximum plus twice its change to
-    the neighbouring samples is < 0); returns those points."""
+    appears, or the samples show v cannot reach 0 (their maximum is at a bracket end, or
+    it plus twice its change to the neighbouring samples is < 0); returns those points."""
     frac = np.linspace(0.0, 1.0, _SECTIONS)
     hits = []
     for _ in range(_MAX_ROUNDS):
@@ -237,7 +237,10 @@ def _section_search(lengths, lower, upper, w, R, a, b, br, sign) -> np.ndarray:
         with np.errstate(invalid="ignore"):
             steps = np.abs(np.stack([val[rows, j] - val[rows, jl], val[rows, jr] - val[rows, j]]))
         change = np.max(np.where(np.isfinite(steps), steps, 0.0), axis=0)
-        live = ~hit.any(axis=1) & (val[rows, j] + 2.0 * change >= 0) & (b - a > _BRACKET_TOL)
+        # keep zooming only on an interior extremum that could still reach 0 (an extremum at
+        # a bracket end means v is monotone there: the cell's own ends already decide it)
+        interior = (j > 0) & (j < _SECTIONS - 1)
+        live = ~hit.any(axis=1) & interior & (val[rows, j] + 2.0 * change >= 0) & (b - a > _BRACKET_TOL)
         a, b, br, sign = pts[rows, jl][live], pts[rows, jr][live], br[live], sign[live]
     return np.concatenate(hits) if hits else np.empty(0)
 
@@ -289,6 +292,17 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
     for k, (a, b) in enumerate(zip(good.tolist(), bad.tolist(), strict=True)):
         _, fa = base_and_f(a)
         base_b, fb = base_and_f(b)
+        if not base_b:
+            # reach, θ2 and θ4 are constant between the closed-form events, which are grid
+            # points: if they fail at the midpoint they fail on all of (a, b), and a is the end
+            if not base_and_f(0.5 * (a + b))[0]:
+                out[k] = a
+                continue
+            # else b is the event itself: the end is most often right at it
+            c = b + (a - b) * 1e-11 / abs(b - a)
+            base_c, fc = base_and_f(c)
+            if base_c and fc >= 0.0:
+                a, fa = c, fc
         side = 0
         for _ in range(_MAX_ITER):
             if abs(b - a) <= _BRACKET_TOL:
@@ -305,7 +319,7 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
                     fb *= 0.5  # Illinois: halve the stale end
                 side = 1
             else:
-                b, fb, base_b = c, (fc if base_c else fb), base_b and base_c
+                b, fb, base_b = c, (fc if base_c else fb), base_c
                 if side == -1:
                     fa *= 0.5
                 side = -1
