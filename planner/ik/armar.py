@@ -233,10 +233,11 @@ class ArmarIK:
         """Minimize D(θ1) = Σ w_j (q_j(θ1) − q_ref,j)² over the intervals of ``sc``.
 
         ``restrict`` = (s, lo, hi) keeps branch s and its intervals meeting [lo, hi] only.
-        Candidates: every interval end, and every grid local minimum of D that could beat
-        the best grid value (its value minus twice its rise to the neighbours — the most
-        a smooth minimum can hide within a cell — is below it), refined by
-        :func:`_newton_min`. Returns (q, branch index s, θ1).
+        Candidates: every interval end, every grid local minimum of D and the first and
+        last cell of every interval, each searched (by :func:`_newton_min`) when it could
+        beat the best value found (its value minus twice its rise to the neighbours — the
+        most a smooth minimum can hide within a cell — is below it). Returns (q, branch
+        index s, θ1).
         """
         w, R = self._wrist(T), T[:3, :3]
         wl, Rl, lo_l, hi_l = w.tolist(), R.tolist(), self._lower_list, self._upper_list
@@ -258,12 +259,26 @@ class ArmarIK:
                 ivs = [iv for iv in ivs if s == restrict[0] and iv[0] <= restrict[2] and iv[1] >= restrict[1]]
             if not ivs:
                 continue
+            end_vals = {}
             for lo, hi in ivs:
                 for t in (lo, hi) if hi > lo else (lo,):
                     val, q = dist(t, s)
                     if q is not None:
                         results.append((val, t, s, q))
+                        end_vals[t] = val
             d = d_grid[:, s]
+            # the first and last cell of every interval: next to a reach boundary D is
+            # √-steep and its minimum can sit inside that cell, closer to the end than the grid
+            for lo, hi in ivs:
+                inner = sc.theta[(sc.theta > lo) & (sc.theta < hi)]
+                if not inner.size or lo not in end_vals or hi not in end_vals:
+                    continue
+                for end, nxt in ((lo, inner[0]), (hi, inner[-1])):
+                    d_end, d_nxt = end_vals[end], dist(float(nxt), s)[0]
+                    if math.isfinite(d_nxt):
+                        a_, b_ = min(end, nxt), max(end, nxt)
+                        bound = min(d_end, d_nxt) - 2.0 * abs(d_nxt - d_end)
+                        interior.append((min(d_end, d_nxt), bound, s, 0.5 * (a_ + b_), a_, b_, lo, hi))
             ends = np.array(ivs)
             k_all = np.searchsorted(ends[:, 0], sc.theta, side="right") - 1
             allowed = (k_all >= 0) & (sc.theta <= ends[np.maximum(k_all, 0), 1]) & np.isfinite(d)

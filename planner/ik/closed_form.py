@@ -39,7 +39,7 @@ import numpy as np
 __all__ = ["LIMIT_TOL", "solve_scalar", "branch_scalar", "scanned_margin", "solve_arrays", "wrist_center"]
 
 LIMIT_TOL = 1e-10  # rad: a joint this close outside its limit counts as within (and is clipped)
-_EPS = 1e-12  # slack on |cos| ≤ 1 before a pose counts as out of reach at this θ1
+_EPS = 1e-14  # slack on |cos| ≤ 1 (rounding) before a pose counts as out of reach at this θ1
 _TWO_PI = 2.0 * math.pi
 
 
