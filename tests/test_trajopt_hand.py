@@ -159,3 +159,28 @@ def test_taylor_mode_hand_jerk_matches_nested_derivatives_of_fk(robot):
         pos = [arm.position(q + v * s + a * s**2 / 2 + u * s**3 / 6) for s in (-2 * e, -e, e, 2 * e)]
         fd = (pos[3] - 2 * pos[2] + 2 * pos[1] - pos[0]) / (2 * e**3)
         np.testing.assert_allclose(fd, expected, atol=1e-3 * max(1.0, np.max(np.abs(expected))))
+
+
+def test_compiled_and_interpreted_derivatives_give_the_same_optimum(monkeypatch):
+    """The solver's cost and Hessian, compiled C or CasADi's SX virtual machine, are the same
+    functions: both solvers return the same optimum of the HOAP-2 reach."""
+    from planner.trajopt.nlp import HandNLP
+    from planner.trajopt.transcription import Layout, bounds, quintic_guess
+
+    arm = pl.robots.hoap2()
+    q0 = np.array([0.3, 0.2, 0.1, 0.8])
+    target = arm.position(q0) + np.array([0.03, 0.02, 0.04])
+    layout = Layout(arm.n, 8)
+    q_end = pl.ik.solve_numeric(arm, target, q0)
+    lb, ub = bounds(layout, arm, q0, None, 1.0, None, None, None)
+    p = HandNLP.parameters(1e-4, target)
+    x0 = quintic_guess(layout, q0, q_end)
+    compiled = HandNLP(arm, layout, "hand", "position")
+    monkeypatch.setenv("PLANNER_COMPILE", "0")
+    interpreted = HandNLP(arm, layout, "hand", "position")
+    assert interpreted.derivatives == "interpreted"
+    x_c, _, rec_c = compiled.solve(lb, ub, p, x0)
+    x_i, _, rec_i = interpreted.solve(lb, ub, p, x0)
+    assert rec_c["derivatives"] == compiled.derivatives
+    np.testing.assert_allclose(x_c, x_i, atol=1e-8)
+    np.testing.assert_allclose(compiled.evaluate(x_c, p)[0], interpreted.evaluate(x_i, p)[0], rtol=1e-10)

@@ -214,7 +214,9 @@ def min_jerk(
     -------
     Trajectory
         ``info``: solver, status, iterations, solve_time and build_time [s] (build is 0
-        when the cached solver was reused), cost (the minimized objective, physical
+        when the cached solver was reused; the first hand-cost build of an arm on a
+        machine also compiles its derivatives, ~10 s), derivatives (IPOPT: "compiled" or
+        "interpreted", :mod:`planner.trajopt.nlp`), cost (the minimized objective, physical
         units: rad²/s⁵ or m²/s⁵), joint_jerk, hand_jerk (hand cost: ∫‖x⃛‖² dt by the
         Gauss rule), target_error [m], seed_cost (when the seed is feasible), and
         multipliers {"q", "qd", "qdd": (K, n), "jerk": (K − 1, n)} of the variable bounds

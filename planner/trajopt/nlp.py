@@ -21,7 +21,12 @@ cost of interval k depends only on (q_k, q'_k, q''_k, u_k)) instead of CasADi's
 automatic Hessian of the whole graph: the same values (tested), a build of ~0.5 s
 instead of ~30 s at 50 knots on ARMAR, and ~1.5× faster iterations. The per-interval
 Hessian (~1.05·10⁵ SX instructions for ARMAR with the Taylor-mode jerk, ~6·10⁵ with
-nested derivatives of ``fk_symbolic``) is still what an iteration costs.
+nested derivatives of ``fk_symbolic``) is what an iteration costs: ~12 ms for 49
+intervals in CasADi's SX virtual machine, ~1.7 ms compiled. So the interval cost (with its
+Jacobian, for the gradient) and Hessian are compiled to C once per arm by the system C
+compiler (``cc -O1``, ~10 s for ARMAR) and cached on disk (``$PLANNER_CACHE_DIR``, else
+``~/.cache/planner``); without a compiler, or with ``PLANNER_COMPILE=0``, the SX
+functions are used (the same values: tested). ``info["derivatives"]`` says which ran.
 
 Terminal conditions: ``"q"`` (final configuration fixed by bounds, no constraint),
 ``"position"`` p(q_{K−1}) = target, or ``"pose"``: position and the orientation error
@@ -33,11 +38,18 @@ the duration and the limits.
 
 from __future__ import annotations
 
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import tempfile
 import time
 import weakref
 
 import numpy as np
 
+from planner._atomic import atomic_path
 from planner.errors import InfeasibleProblem, NotConverged
 from planner.trajopt.transcription import Layout
 
@@ -52,6 +64,7 @@ _IPOPT = {
     "ipopt.max_iter": 1000,
     "ipopt.mu_strategy": "adaptive",
 }
+_CFLAGS = "-O1 -fPIC -shared"
 _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed")
 
@@ -129,24 +142,79 @@ def _terminal_function(arm, terminal: str):
     return ca.Function("end", [q, p], [ca.vertcat(*out)])
 
 
-def _interval_functions(arm, h: float):
-    """SX Functions of one interval's y = (q_k, q'_k, q''_k, u_k) (4n): its 2-point Gauss
-    hand cost Σ_i (h/2) ‖x'''(τ_i)‖², and that cost's exact Hessian (4n × 4n)."""
+def _interval_functions(arm):
+    """SX Functions of one interval's y = (q_k, q'_k, q''_k, u_k) (4n) and its normalized
+    length h: the 2-point Gauss hand cost Σ_i (h/2) ‖x⃛(τ_i)‖² (derivatives in s), and that
+    cost's exact Hessian in y (4n × 4n). h is an input, so one compiled library serves
+    every K."""
     import casadi as ca
 
     n = arm.n
-    y = ca.SX.sym("y", 4 * n)
+    y, h = ca.SX.sym("y", 4 * n), ca.SX.sym("h")
     q, v, a, u = (y[i * n : (i + 1) * n] for i in range(4))
     jerk = _hand_jerk_function(arm)
     cost = 0
-    for tau in h * (0.5 + np.array([-1.0, 1.0]) * np.sqrt(3.0) / 6.0):
+    for tau in (h * (0.5 - np.sqrt(3.0) / 6.0), h * (0.5 + np.sqrt(3.0) / 6.0)):
         node = jerk(
             q + v * tau + a * tau**2 / 2 + u * tau**3 / 6, v + a * tau + u * tau**2 / 2, a + u * tau, u
         )
         cost += 0.5 * h * ca.sumsqr(node)
-    return ca.Function("interval_cost", [y], [cost]), ca.Function(
-        "interval_hess", [y], [ca.hessian(cost, y)[0]]
+    return ca.Function("interval_cost", [y, h], [cost]), ca.Function(
+        "interval_hess", [y, h], [ca.hessian(cost, y)[0]]
     )
+
+
+def _mapped(fn, N: int):
+    """fn(y, h) over the N columns of Y with one shared h."""
+    return fn.map(f"{fn.name()}_map", "serial", N, [1], [])
+
+
+def _cache_dir() -> str:
+    """Folder of the compiled interval functions: $PLANNER_CACHE_DIR, else
+    $XDG_CACHE_HOME/planner, else ~/.cache/planner."""
+    if os.environ.get("PLANNER_CACHE_DIR"):
+        return os.environ["PLANNER_CACHE_DIR"]
+    return os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "planner")
+
+
+def _compiled(functions, name: str, *, differentiated=()):
+    """The SX ``functions`` as CasADi externals of one shared library compiled by the system
+    C compiler (``cc -O1``), those also in ``differentiated`` with their Jacobian
+    ``jac_<name>`` (which CasADi finds and uses for gradients); cached on disk under the
+    hash of the generated C, so each arm compiles once per machine (~10 s for ARMAR's
+    interval Hessian, ~5 s for HOAP-2's on an idle core). Returns None (the caller keeps
+    the SX virtual machine) when ``PLANNER_COMPILE=0``, no compiler is found or the
+    compilation fails."""
+    import casadi as ca
+
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        return None
+    folder = tempfile.mkdtemp(prefix="planner-codegen-")
+    try:
+        gen = ca.CodeGenerator(f"{name}.c")
+        for fn in functions:
+            gen.add(fn)
+        for fn in differentiated:
+            gen.add(fn.jacobian())
+        source = os.path.join(folder, f"{name}.c")
+        gen.generate(folder + os.sep)
+        with open(source, "rb") as fh:
+            digest = hashlib.sha256(fh.read() + ca.__version__.encode() + _CFLAGS.encode()).hexdigest()[:20]
+        library = os.path.join(_cache_dir(), f"{name}-{digest}.so")
+        if not os.path.exists(library):
+            with atomic_path(library, suffix=".so") as tmp:
+                subprocess.run(
+                    [compiler, *_CFLAGS.split(), source, "-o", tmp, "-lm"],
+                    check=True,
+                    capture_output=True,
+                    timeout=600,
+                )
+        return [ca.external(fn.name(), library) for fn in functions]
+    except (OSError, subprocess.SubprocessError, RuntimeError):
+        return None
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m: int):
@@ -162,7 +230,7 @@ def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m:
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", m)
     blocks = [ca.reshape(x[layout.block(b)], n, -1) for b in ("q", "dq", "ddq", "u")]
     Y = ca.vertcat(blocks[0][:, :-1], blocks[1][:, :-1], blocks[2][:, :-1], blocks[3])
-    H_blocks = ca.diagcat(*ca.horzsplit(interval_hess.map(N)(Y), 4 * n))
+    H_blocks = ca.diagcat(*ca.horzsplit(_mapped(interval_hess, N)(Y, h), 4 * n))
     rows, cols = [], []
     for k in range(N):
         for b, name in enumerate(("q", "dq", "ddq", "u")):
@@ -220,15 +288,30 @@ class HandNLP:
         G = ca.veccat(*g)
         options = dict(_IPOPT)
         if cost == "hand":
-            interval_cost, interval_hess = _interval_functions(arm, h)
-            J_hand = ca.sum2(interval_cost.map(N)(ca.vertcat(Q[:, :-1], V[:, :-1], A[:, :-1], U)))
+            interval_cost, interval_hess = _interval_functions(arm)
+            Y = ca.vertcat(Q[:, :-1], V[:, :-1], A[:, :-1], U)
+            J_hand = ca.sum2(_mapped(interval_cost, N)(Y, h))
             self.hand_cost = ca.Function("hand_cost", [x], [J_hand])
+            tag = re.sub(r"[^A-Za-z0-9]+", "_", f"hand_jerk_{arm.name}_{arm.n}")
+            compiled = None
+            if os.environ.get("PLANNER_COMPILE", "1") != "0":
+                if arm not in _COMPILED:
+                    _COMPILED[arm] = _compiled(
+                        [interval_cost, interval_hess], tag, differentiated=[interval_cost]
+                    )
+                compiled = _COMPILED[arm]
+            self.derivatives = "interpreted" if compiled is None else "compiled"
+            cost_fn, hess_fn = compiled or (interval_cost, interval_hess)
+            f_solver = ca.sum2(_mapped(cost_fn, N)(Y, h)) + w * f
             f = J_hand + w * f
-            self.hess_lag = _hessian_of_lagrangian(arm, layout, interval_hess, terminal, G.shape[0])
+            self.hess_lag = _hessian_of_lagrangian(arm, layout, hess_fn, terminal, G.shape[0])
             options["hess_lag"] = self.hess_lag
+        else:
+            f_solver, self.derivatives = f, "interpreted"
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.oracle = ca.Function("fg", [x, p], [f, G])
-        self.solver = ca.nlpsol("min_jerk", "ipopt", {"x": x, "p": p, "f": f, "g": G}, options)
+        self._problem = {"x": x, "p": p, "f": f_solver, "g": G}
+        self.solver = ca.nlpsol("min_jerk", "ipopt", self._problem, options)
 
     @staticmethod
     def parameters(joint_weight: float, target) -> np.ndarray:
@@ -276,11 +359,13 @@ class HandNLP:
             "status": status,
             "iterations": int(stats["iter_count"]),
             "solve_time": elapsed,
+            "derivatives": self.derivatives,
         }
         return x, np.asarray(res["lam_x"]).ravel(), record
 
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_COMPILED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # arm → externals or None
 
 
 def hand_nlp(arm, layout: Layout, cost: str, terminal: str) -> tuple[HandNLP, float]:
