@@ -184,3 +184,18 @@ def test_compiled_and_interpreted_derivatives_give_the_same_optimum(monkeypatch)
     assert rec_c["derivatives"] == compiled.derivatives
     np.testing.assert_allclose(x_c, x_i, atol=1e-8)
     np.testing.assert_allclose(compiled.evaluate(x_c, p)[0], interpreted.evaluate(x_i, p)[0], rtol=1e-10)
+
+
+def test_warm_start_from_an_ipopt_seed_reaches_the_cold_optimum(arm, reach):
+    """A seed that is an IPOPT result of the same transcription also hands IPOPT its
+    multipliers; for a moved target it converges to the optimum of a cold start."""
+    target, _ = reach
+    seed = min_jerk(arm, Q0, target=target, duration=T, knots=KNOTS, cost="hand")
+    moved = target + np.array([0.0, 0.0, 0.01])
+    warm = min_jerk(arm, Q0, target=moved, duration=T, knots=KNOTS, cost="hand", seed=seed)
+    cold = min_jerk(arm, Q0, target=moved, duration=T, knots=KNOTS, cost="hand")
+    assert warm.info["warm_start"] and not cold.info["warm_start"]
+    assert warm.info["iterations"] <= cold.info["iterations"]
+    np.testing.assert_allclose(warm.q, cold.q, atol=1e-6)
+    assert warm.info["cost"] == pytest.approx(cold.info["cost"], rel=1e-8)
+    np.testing.assert_allclose(warm.x[-1], moved, atol=1e-8)

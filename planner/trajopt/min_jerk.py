@@ -45,6 +45,28 @@ def _target(target):
     return as_vector(target, 3, "target (a (3,) position or a (4, 4) pose)"), "position"
 
 
+def _seed_multipliers(seed, layout: Layout, nlp, cost: str, kind: str):
+    """(λ_x, λ_g) of a seed that is an IPOPT result of the same transcription (same knots,
+    cost and target kind: its ``info``), else None."""
+    info = {} if seed is None else seed.info
+    if (info.get("solver"), info.get("knots"), info.get("cost_kind"), info.get("target_kind")) != (
+        "ipopt",
+        layout.knots,
+        cost,
+        kind,
+    ):
+        return None
+    lam_g = np.asarray(info.get("constraint_multipliers", []), dtype=float).ravel()
+    m = info.get("multipliers", {})
+    try:
+        lam_x = layout.stack(m["q"], m["qd"], m["qdd"], m["jerk"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    if lam_g.size != nlp.lbg.size or lam_x.size != layout.size or not np.all(np.isfinite(lam_g)):
+        return None
+    return lam_x, lam_g
+
+
 def solve(
     arm,
     q0,
@@ -125,7 +147,9 @@ def solve(
         seed_feasible = (
             seed is not None and viol_seed <= 1e-8 and np.all((x0 >= lb - 1e-9) & (x0 <= ub + 1e-9))
         )
-        x, mult, record = nlp.solve(lb, ub, p, x0)
+        x, mult, record = nlp.solve(
+            lb, ub, p, x0, multipliers=_seed_multipliers(seed, layout, nlp, cost, kind)
+        )
         f_opt, _ = nlp.evaluate(x, p)
         if seed_feasible:
             info["seed_cost"] = f_seed / duration**5
@@ -195,7 +219,9 @@ def min_jerk(
         Initial guess, its time axis stretched onto [0, T] and resampled on the knots
         (e.g. a VITE rollout). Without one: the joint quintic to q_goal, or to the
         in-limit IK solution nearest q0 (:func:`planner.ik.solve_numeric`; for ARMAR and a
-        pose the closed form's :meth:`~planner.ik.ArmarIK.nearest`).
+        pose the closed form's :meth:`~planner.ik.ArmarIK.nearest`). A seed that is an
+        IPOPT ``min_jerk`` result with the same knots, cost and target kind also warm-starts
+        IPOPT's multipliers from its ``info`` (``info["warm_start"]``).
     solver : ``"qp"``, a qpsolvers backend (``"daqp"``, ``"quadprog"``, ``"osqp"``), or ``"ipopt"``
         Default: ``"qp"`` for the joint cost (convex QPs, one per joint, first available
         of DAQP, quadprog, OSQP; :mod:`planner.trajopt.qp`), IPOPT for the hand cost. With
@@ -216,7 +242,8 @@ def min_jerk(
         ``info``: solver, status, iterations, solve_time and build_time [s] (build is 0
         when the cached solver was reused; the first hand-cost build of an arm on a
         machine also compiles its derivatives, ~10 s), derivatives (IPOPT: "compiled" or
-        "interpreted", :mod:`planner.trajopt.nlp`), cost (the minimized objective, physical
+        "interpreted", :mod:`planner.trajopt.nlp`), warm_start, constraint_multipliers
+        (IPOPT's λ_g, normalized problem), cost (the minimized objective, physical
         units: rad²/s⁵ or m²/s⁵), joint_jerk, hand_jerk (hand cost: ∫‖x⃛‖² dt by the
         Gauss rule), target_error [m], seed_cost (when the seed is feasible), and
         multipliers {"q", "qd", "qdd": (K, n), "jerk": (K − 1, n)} of the variable bounds

@@ -65,8 +65,16 @@ _IPOPT = {
     "ipopt.mu_strategy": "adaptive",
 }
 _CFLAGS = "-O1 -fPIC -shared"
+_WARM = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-6}
 _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed")
+
+
+def ca_nlpsol(problem: dict, options: dict):
+    """CasADi's IPOPT interface for the NLP ``problem`` {x, p, f, g}."""
+    import casadi as ca
+
+    return ca.nlpsol("min_jerk", "ipopt", problem, options)
 
 
 def _series_product(a, b):
@@ -310,8 +318,9 @@ class HandNLP:
             f_solver, self.derivatives = f, "interpreted"
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.oracle = ca.Function("fg", [x, p], [f, G])
-        self._problem = {"x": x, "p": p, "f": f_solver, "g": G}
-        self.solver = ca.nlpsol("min_jerk", "ipopt", self._problem, options)
+        self._problem, self._options = {"x": x, "p": p, "f": f_solver, "g": G}, options
+        self.solver = ca_nlpsol(self._problem, options)
+        self._warm_solver = None
 
     @staticmethod
     def parameters(joint_weight: float, target) -> np.ndarray:
@@ -329,13 +338,24 @@ class HandNLP:
         viol = np.max(np.maximum(self.lbg - g, g - self.ubg), initial=0.0)
         return float(f), float(viol)
 
-    def solve(self, lb: np.ndarray, ub: np.ndarray, p: np.ndarray, x0: np.ndarray):
-        """Solve from x0; returns (x, bound multipliers (size,), record). Raises
+    def solve(self, lb: np.ndarray, ub: np.ndarray, p: np.ndarray, x0: np.ndarray, *, multipliers=None):
+        """Solve from x0; returns (x, bound multipliers (size,), record); the record's
+        ``constraint_multipliers`` are λ_g. With ``multipliers`` = (λ_x, λ_g) of a nearby
+        solve (a seed's), IPOPT starts from them too (``warm_start_init_point``, barrier
+        parameter μ₀ = 10⁻⁶ instead of 0.1: the seed is near the central path's end, and
+        4 iterations instead of 6 suffice for a 1 cm moved target). Raises
         :class:`InfeasibleProblem` or :class:`NotConverged` with IPOPT's return status."""
         start = time.perf_counter()
-        res = self.solver(x0=np.clip(x0, lb, ub), p=p, lbx=lb, ubx=ub, lbg=self.lbg, ubg=self.ubg)
+        args = dict(x0=np.clip(x0, lb, ub), p=p, lbx=lb, ubx=ub, lbg=self.lbg, ubg=self.ubg)
+        solver = self.solver
+        if multipliers is not None:
+            if self._warm_solver is None:
+                self._warm_solver = ca_nlpsol(self._problem, {**self._options, **_WARM})
+            solver = self._warm_solver
+            args.update(lam_x0=multipliers[0], lam_g0=multipliers[1])
+        res = solver(**args)
         elapsed = time.perf_counter() - start
-        stats = self.solver.stats()
+        stats = solver.stats()
         status = stats["return_status"]
         x = np.asarray(res["x"]).ravel()
         if status in _INFEASIBLE:
@@ -360,6 +380,8 @@ class HandNLP:
             "iterations": int(stats["iter_count"]),
             "solve_time": elapsed,
             "derivatives": self.derivatives,
+            "warm_start": multipliers is not None,
+            "constraint_multipliers": np.asarray(res["lam_g"]).ravel().tolist(),
         }
         return x, np.asarray(res["lam_x"]).ravel(), record
 
