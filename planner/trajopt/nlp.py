@@ -230,7 +230,10 @@ def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m:
     interval k depends on its own 4n variables only: block diagonal after a permutation
     P), the regularization 2 w h_s I on the jerks and the end conditions' Hessian on
     q_{K−1} (the dynamics are linear). The same values as CasADi's automatic Hessian of
-    the whole graph, at a fraction of its build and evaluation time."""
+    the whole graph, at a fraction of its build and evaluation time. The blocks and the
+    end Hessian touch disjoint entries, so triu(Pᵀ blkdiag(H_k) P + S_endᵀ H_end S_end) is
+    one gather of their nonzeros (the index map is found once, by assembling the blocks'
+    nonzero indices with the same formula), plus the regularization on the jerk diagonal."""
     import casadi as ca
 
     n, K, N, h = layout.n, layout.knots, layout.intervals, layout.h
@@ -238,7 +241,7 @@ def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m:
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", m)
     blocks = [ca.reshape(x[layout.block(b)], n, -1) for b in ("q", "dq", "ddq", "u")]
     Y = ca.vertcat(blocks[0][:, :-1], blocks[1][:, :-1], blocks[2][:, :-1], blocks[3])
-    H_blocks = ca.diagcat(*ca.horzsplit(_mapped(interval_hess, N)(Y, h), 4 * n))
+    H_cost = _mapped(interval_hess, N)(Y, h)
     rows, cols = [], []
     for k in range(N):
         for b, name in enumerate(("q", "dq", "ddq", "u")):
@@ -246,22 +249,39 @@ def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m:
             cols += [layout.block(name).start + k * n + j for j in range(n)]
     P = ca.DM(ca.Sparsity.triplet(4 * n * N, layout.size, rows, cols), 1.0)
     u = layout.block("u")
-    S_u = ca.DM(
-        ca.Sparsity.triplet(n * N, layout.size, list(range(n * N)), list(range(u.start, u.stop))), 1.0
+    diag_u = ca.DM(
+        ca.Sparsity.triplet(
+            layout.size, layout.size, list(range(u.start, u.stop)), list(range(u.start, u.stop))
+        ),
+        1.0,
     )
-    H = lam_f * (ca.mtimes([P.T, H_blocks, P]) + 2.0 * p[0] * h * ca.mtimes(S_u.T, S_u))
+    # index bookkeeping: nonzero i of [0, H_cost.nz] (and of [0, H_end.nz]) carries the value i
+    B_idx = ca.DM(H_cost.sparsity(), ca.DM(range(1, 1 + H_cost.nnz())))
+    C_idx = ca.mtimes([P.T, ca.diagcat(*ca.horzsplit(B_idx, 4 * n)), P])
+    E_idx, H_end = ca.DM(layout.size, layout.size), None
     if terminal in ("position", "pose"):
         end = _terminal_function(arm, terminal)
         qs, ps = ca.SX.sym("q", n), ca.SX.sym("p", 13)
         lam = ca.SX.sym("lam", end.size1_out(0))
         end_hess = ca.Function("end_hess", [qs, ps, lam], [ca.hessian(ca.dot(lam, end(qs, ps)), qs)[0]])
         last = (K - 1) * n
+        H_end = end_hess(x[last : last + n], p, lam_g[3 * n * N :])
         S_end = ca.DM(ca.Sparsity.triplet(n, layout.size, list(range(n)), list(range(last, last + n))), 1.0)
-        H += ca.mtimes([S_end.T, end_hess(x[last : last + n], p, lam_g[3 * n * N :]), S_end])
+        E_idx = ca.mtimes([S_end.T, ca.DM(H_end.sparsity(), ca.DM(range(1, 1 + H_end.nnz()))), S_end])
+    sparsity = ca.triu(C_idx + E_idx + diag_u).sparsity()  # the union, upper triangle
+
+    def gather(idx, values):
+        index = [int(i) for i in np.asarray(ca.project(ca.triu(idx), sparsity).nonzeros())]
+        return ca.vertcat(ca.MX(1, 1), values.nz[:])[index]
+
+    mask = ca.DM(ca.project(diag_u, sparsity).nonzeros())
+    nz = lam_f * (gather(C_idx, H_cost) + 2.0 * p[0] * h * mask)
+    if H_end is not None:
+        nz += gather(E_idx, H_end)
     return ca.Function(
         "nlp_hess_l",
         [x, p, lam_f, lam_g],
-        [ca.triu(H)],
+        [ca.MX(sparsity, nz)],
         ["x", "p", "lam_f", "lam_g"],
         ["triu_hess_gamma_x_x"],
     )
