@@ -161,14 +161,17 @@ def _interval_functions(arm):
     y, h = ca.SX.sym("y", 4 * n), ca.SX.sym("h")
     q, v, a, u = (y[i * n : (i + 1) * n] for i in range(4))
     jerk = _hand_jerk_function(arm)
-    cost = 0
-    for tau in (h * (0.5 - np.sqrt(3.0) / 6.0), h * (0.5 + np.sqrt(3.0) / 6.0)):
-        node = jerk(
-            q + v * tau + a * tau**2 / 2 + u * tau**3 / 6, v + a * tau + u * tau**2 / 2, a + u * tau, u
-        )
-        cost += 0.5 * h * ca.sumsqr(node)
-    return ca.Function("interval_cost", [y, h], [cost]), ca.Function(
-        "interval_hess", [y, h], [ca.hessian(cost, y)[0]]
+    nodes = [
+        jerk(q + v * tau + a * tau**2 / 2 + u * tau**3 / 6, v + a * tau + u * tau**2 / 2, a + u * tau, u)
+        for tau in (h * (0.5 - np.sqrt(3.0) / 6.0), h * (0.5 + np.sqrt(3.0) / 6.0))
+    ]
+    r = ca.vertcat(*nodes)  # residuals: cost = (h/2) ‖r‖²
+    # exact Hessian h (JᵀJ + Σ_c r_c ∇²r_c): the Gauss–Newton term plus the residual
+    # curvature, 86 k instead of 106 k SX instructions for CasADi's Hessian of the cost
+    J, lam = ca.jacobian(r, y), ca.SX.sym("lam", r.numel())
+    curvature = ca.substitute(ca.hessian(ca.dot(lam, r), y)[0], lam, r)
+    return ca.Function("interval_cost", [y, h], [0.5 * h * ca.sumsqr(r)]), ca.Function(
+        "interval_hess", [y, h], [h * (ca.mtimes(J.T, J) + curvature)]
     )
 
 
