@@ -7,9 +7,11 @@ Prints a Markdown report. The problem: the 7-DOF ARMAR arm, a hand-position reac
 
 * ``min_jerk(cost="joint")``: the per-joint active-set QPs (final configuration from
   the numeric IK, which is timed separately), with and without an active v_max;
-* ``min_jerk(cost="hand")``: IPOPT with the exact, block-assembled Hessian. *build* is the one-off CasADi
-  construction of the cached solver; *cold* starts from the joint quintic to the IK
-  goal; *warm* is a 1 cm displaced target seeded with the previous optimum; also at
+* ``min_jerk(cost="hand")``: IPOPT with the exact, block-assembled Hessian (compiled
+  derivatives; the first run on a machine also compiles them, ~10 s, cached on disk).
+  *build* is the one-off CasADi construction of the cached solver; *cold* starts from
+  the joint quintic to the IK goal; *warm* is a 1 cm displaced target seeded with the
+  previous optimum (whose multipliers IPOPT reuses); also at
   20 knots (its hand path is within 6e-5 m of the 50-knot one, its hand jerk 1.2 % higher);
 * ``retime``: TOPP-RA on 10 random waypoints (7 joints), with the limit check on the
   returned samples;
@@ -116,7 +118,8 @@ def bench_hand(arm, target, knots, repeat):
             f"min_jerk hand cost, {knots} knots, IPOPT cold (IK quintic guess)",
             f"{1e3 * _median([r.info['solve_time'] for r in cold]):.0f}",
             "",
-            f"{cold[0].info['iterations']} iterations, hand jerk {cold[0].info['hand_jerk']:.4g} m²/s⁵",
+            f"{cold[0].info['iterations']} iterations, hand jerk {cold[0].info['hand_jerk']:.4g} m²/s⁵, "
+            f"{cold[0].info['derivatives']} derivatives",
         )
     )
     moved = target + np.array([0.0, 0.0, 0.01])
@@ -129,7 +132,8 @@ def bench_hand(arm, target, knots, repeat):
             f"min_jerk hand cost, {knots} knots, IPOPT warm (1 cm moved target, seeded)",
             f"{1e3 * _median([r.info['solve_time'] for r in warm]):.0f}",
             "",
-            f"{warm[0].info['iterations']} iterations",
+            f"{warm[0].info['iterations']} iterations, warm-started multipliers: "
+            f"{warm[0].info['warm_start']}",
         )
     )
     return rows
@@ -147,7 +151,9 @@ def bench_retime(rng, repeat):
             "retime (TOPP-RA), 10 waypoints × 7 joints, dt = 1 ms",
             f"{1e3 * t_call:.2f}",
             "",
-            f"T = {info['duration']:.3f} s, {info['rounds']} solve(s), worst limit use "
+            f"T = {info['duration']:.3f} s, {info['solves']} TOPP-RA solve(s) on "
+            f"{info['gridpoints']} points, "
+            f"time dilation {info['time_dilation']:.4f}, worst limit use "
             f"{100 * (1 + viol):.2f} % (violation {'none' if viol <= 0.005 else f'{100 * viol:.2f} %'})",
         )
     ]
