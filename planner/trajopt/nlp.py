@@ -20,13 +20,16 @@ IPOPT gets the exact Hessian of the Lagrangian, assembled from 4n × 4n blocks (
 cost of interval k depends only on (q_k, q'_k, q''_k, u_k)) instead of CasADi's
 automatic Hessian of the whole graph: the same values (tested), a build of ~0.5 s
 instead of ~30 s at 50 knots on ARMAR, and ~1.5× faster iterations. The per-interval
-Hessian (~1.05·10⁵ SX instructions for ARMAR with the Taylor-mode jerk, ~6·10⁵ with
-nested derivatives of ``fk_symbolic``) is what an iteration costs: ~12 ms for 49
-intervals in CasADi's SX virtual machine, ~1.7 ms compiled. So the interval cost (with its
+Hessian h(JᵀJ + Σ_c r_c ∇²r_c) of the Gauss-point residuals r (~8.6·10⁴ SX instructions
+for ARMAR with the Taylor-mode jerk, ~6·10⁵ with nested derivatives of ``fk_symbolic``)
+is what an iteration costs: ~12 ms for 49 intervals in CasADi's SX virtual machine,
+~1.3 ms compiled. So the interval cost (with its
 Jacobian, for the gradient) and Hessian are compiled to C once per arm by the system C
 compiler (``cc -O1``, ~10 s for ARMAR) and cached on disk (``$PLANNER_CACHE_DIR``, else
 ``~/.cache/planner``); without a compiler, or with ``PLANNER_COMPILE=0``, the SX
 functions are used (the same values: tested). ``info["derivatives"]`` says which ran.
+A seed's multipliers, when it is an IPOPT result of the same transcription, warm-start
+IPOPT (:meth:`HandNLP.solve`).
 
 Terminal conditions: ``"q"`` (final configuration fixed by bounds, no constraint),
 ``"position"`` p(q_{K−1}) = target, or ``"pose"``: position and the orientation error
@@ -70,7 +73,7 @@ _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed")
 
 
-def ca_nlpsol(problem: dict, options: dict):
+def _nlpsol(problem: dict, options: dict):
     """CasADi's IPOPT interface for the NLP ``problem`` {x, p, f, g}."""
     import casadi as ca
 
@@ -342,7 +345,7 @@ class HandNLP:
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.oracle = ca.Function("fg", [x, p], [f, G])
         self._problem, self._options = {"x": x, "p": p, "f": f_solver, "g": G}, options
-        self.solver = ca_nlpsol(self._problem, options)
+        self.solver = _nlpsol(self._problem, options)
         self._warm_solver = None
 
     @staticmethod
@@ -373,7 +376,7 @@ class HandNLP:
         solver = self.solver
         if multipliers is not None:
             if self._warm_solver is None:
-                self._warm_solver = ca_nlpsol(self._problem, {**self._options, **_WARM})
+                self._warm_solver = _nlpsol(self._problem, {**self._options, **_WARM})
             solver = self._warm_solver
             args.update(lam_x0=multipliers[0], lam_g0=multipliers[1])
         res = solver(**args)
