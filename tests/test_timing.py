@@ -144,3 +144,84 @@ def test_duration_is_near_the_fine_grid_optimum():
     T_fine = fine.compute_trajectory(0.0, 0.0).duration
     assert T_fine * 0.995 <= timed.duration <= T_fine * 1.02
     assert timed.info["time_dilation"] >= 1.0 and timed.info["solves"] == 2
+
+
+def _within_limits(timed, v_max, a_max):
+    """q̇, q̈ of the samples and their finite differences (independent of the sampler's
+    derivatives) within the limits to 0.5 % (1 % for the second difference)."""
+    qd_fd = np.diff(timed.q, axis=0) / np.diff(timed.t)[:, None]
+    qdd_fd = np.diff(qd_fd, axis=0) / np.diff(timed.t)[1:, None]
+    assert np.all(np.max(np.abs(timed.qd), axis=0) <= v_max * 1.005)
+    assert np.all(np.max(np.abs(timed.qdd), axis=0) <= a_max * 1.005)
+    assert np.all(np.max(np.abs(qd_fd), axis=0) <= v_max * 1.005)
+    assert np.all(np.max(np.abs(qdd_fd), axis=0) <= a_max * 1.01)
+
+
+@pytest.mark.parametrize("K", [21, 151, 400])
+def test_reversal_is_two_trapezoids(K):
+    """q = sin(πs) goes 0 → 1 → 0: the fastest timing stops at the reversal, two
+    rest-to-rest trapezoids of length L = 1, each L/v + v/a (cruise reached: L > v²/a).
+    Dense samples crowd the chord-length knots at the reversal, where q'(s) → 0 and q''(s)
+    is large; the timing must stay optimal there, not slow down everywhere."""
+    v, a = 2.0, 10.0
+    q = np.sin(np.pi * np.linspace(0.0, 1.0, K))[:, None]
+    timed = retime(q, v_max=v, a_max=a)
+    assert timed.duration == pytest.approx(2 * (1.0 / v + v / a), rel=0.015)
+    _within_limits(timed, v, a)
+    assert np.max(timed.q) == pytest.approx(1.0, abs=2e-3)
+    # the reversal is a stop: the velocity passes through zero near the middle of the motion
+    i = np.argmax(timed.q[:, 0])
+    assert abs(timed.qd[i, 0]) < 0.05 * v and abs(timed.t[i] - timed.duration / 2) < 0.02 * timed.duration
+
+
+def _fine_toppra_duration(W, v_max, a_max, points=20_000):
+    """toppra on its own on a very fine uniform grid: its ``compute_trajectory``
+    (ParametrizeConstAccel) sampled every 0.1 ms, time-dilated by max(r_v, √r_a) so that the
+    samples are within the limits."""
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(W, axis=0), axis=1))])
+    path = ta.SplineInterpolator(ss / ss[-1], W)
+    limits = [
+        constraint.JointVelocityConstraint(np.column_stack([-v_max, v_max])),
+        constraint.JointAccelerationConstraint(np.column_stack([-a_max, a_max])),
+    ]
+    instance = algo.TOPPRA(
+        limits, path, gridpoints=np.linspace(0.0, 1.0, points + 1), parametrizer="ParametrizeConstAccel"
+    )
+    traj = instance.compute_trajectory(0.0, 0.0)
+    t = np.linspace(0.0, traj.duration, int(traj.duration / 1e-4) + 1)
+    r_v = np.max(np.abs(traj(t, 1)) / v_max)
+    r_a = np.max(np.abs(traj(t, 2)) / a_max)
+    return traj.duration * max(1.0, r_v, np.sqrt(r_a))
+
+
+def test_one_joint_reversal_matches_a_fine_grid_toppra():
+    """Joint 1 creeps on, joint 2 goes out and back: at the reversal of joint 2 the path
+    nearly stops in joint space (the chord-length knots crowd, q'' of joint 2 peaks).
+    Densely sampled (300 points) the duration is within 2 % of toppra's own constant-
+    acceleration timing on a uniform 20 000-point grid (finer than the crowded knots here)."""
+    s = np.linspace(0.0, 1.0, 300)
+    W = np.column_stack([0.1 * s, 0.8 * np.sin(np.pi * s)])
+    v_max, a_max = np.array([1.0, 1.5]), np.array([4.0, 6.0])
+    timed = retime(W, v_max=v_max, a_max=a_max)
+    _within_limits(timed, v_max, a_max)
+    T_ref = _fine_toppra_duration(W, v_max, a_max)
+    assert timed.duration == pytest.approx(T_ref, rel=0.02)
+
+
+def test_dense_back_and_forth_path_is_no_slower_than_a_sparse_one():
+    """A hand-following-style joint path that goes back and forth twice (every joint
+    reverses, with a small drift): sampled densely (301 points) it retimes to no more than
+    2 % above its sparse subsample (31 points), and both within the limits."""
+    u = np.linspace(0.0, 1.0, 301)
+    d, e = np.array([0.5, -0.3, 0.4]), np.array([0.05, 0.02, -0.04])
+    W = d * (1.0 - np.cos(4.0 * np.pi * u))[:, None] / 2.0 + e * u[:, None] ** 2
+    v_max, a_max = np.array([1.0, 0.8, 1.2]), np.array([5.0, 4.0, 6.0])
+    dense = retime(W, v_max=v_max, a_max=a_max)
+    sparse = retime(W[::10], v_max=v_max, a_max=a_max)
+    _within_limits(dense, v_max, a_max)
+    _within_limits(sparse, v_max, a_max)
+    assert dense.duration <= 1.02 * sparse.duration

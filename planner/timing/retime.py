@@ -7,20 +7,26 @@ Pham 2018) finds the fastest rest-to-rest s(t) with, per joint j,
     |q̇_j| = |q'_j(s) ṡ| ≤ v_max,j,    |q̈_j| = |q'_j(s) s̈ + q''_j(s) ṡ²| ≤ a_max,j,
 
 imposed at the gridpoints only, so the time-parametrized output overshoots between
-them. :func:`retime` solves once on a grid of ≥ 120 points (TOPP-RA's cost is linear in
-them) and evaluates the solution exactly (constant path acceleration on each grid
-segment, as toppra's ``ParametrizeConstAccel``). An overshoot r_v = max |q̇_j|/v_max,j,
-r_a = max |q̈_j|/a_max,j > 1 (predicted at 16 path points per segment, then checked on
-every returned sample) is removed by a uniform time dilation t → k t,
-k = max(r_v, √r_a)·(1 + 10⁻³): ṡ → ṡ/k and s̈ → s̈/k² on every segment scale every q̇ by
-1/k and every q̈ by 1/k² exactly, so the dilated profile is within the limits wherever
-the solved one overshot by at most r. The samples are verified again and dilated again
-if needed, until both limits hold to 0.5 %. A predicted k > 1.03 first re-solves once
-on a grid 4× as fine (the overshoot shrinks with the segment length). The price is a
-duration k × the grid optimum's (k ≈ 1.02 on 10 random waypoints; k = 1 on straight
-joint-space paths, where q'' = 0 and nothing overshoots), against re-solving with
-globally tightened limits (two solves, and about as long a duration: 7.52 s against
-7.44 s in ``benchmarks/trajopt.py``).
+them. :func:`retime` evaluates each solution exactly (constant path acceleration on each
+grid segment, as toppra's ``ParametrizeConstAccel``) and refines the grid where it is off
+(adaptive refinement, at most 6 solves; TOPP-RA's cost is linear in the gridpoints):
+
+* the first grid is ≥ 120 uniform segments plus the spline knots, knot intervals shorter
+  than a segment cut in 4: a dense path that nearly stops or reverses crowds its
+  chord-length knots, and q'' peaks there over a stretch far shorter than a segment;
+* a segment whose predicted overshoot r_i = max(|q̇_j|/v_max,j, √(|q̈_j|/a_max,j)) (at 16
+  points and at the knots inside it) exceeds 1.005 is cut into pieces (the overshoot
+  shrinks with the segment length), and so is one whose constraint terms q'ṡ, q's̈, q''ṡ²
+  change across it by more than half the limits (there the constant s̈ per segment loses
+  time against the optimum: near a stop or a reversal, where q'(s) → 0 and q''(s) is large
+  and ṡ is bounded by √(a_max / |q''|)); neighbours are bisected; then TOPP-RA re-solves.
+
+Only the small remainder (≤ 0.5 % predicted, once refined) is removed by a uniform time dilation t → k t,
+k = max r_i·(1 + 10⁻³): ṡ → ṡ/k and s̈ → s̈/k² on every segment scale every q̇ by 1/k and
+every q̈ by 1/k² exactly. The returned samples are verified and dilated again if needed,
+until both limits hold to 0.5 %. On 10 random waypoints one solve suffices (k ≈ 1.004); on
+the reversal q = sin(πs) through 151 samples two solves give 1.410 s against the optimum
+1.4 s (one uniform dilation of a 1000-point solution gave 2.82 s).
 """
 
 from __future__ import annotations
@@ -39,7 +45,10 @@ __all__ = ["retime"]
 _TOL = 0.005
 _ROUNDS = 8
 _GRID = 120
-_RESOLVE = 1.03
+_REFINE_TOL = 0.005
+_CHANGE = 0.5
+_REFINE_ROUNDS = 5
+_PER_KNOT = 4
 
 
 def _waypoints(path) -> np.ndarray:
@@ -97,19 +106,83 @@ def _sample(spline, grid: np.ndarray, sd: np.ndarray, dt: float):
     return t, q, qd, qdd
 
 
-def _peak_ratios(spline, grid: np.ndarray, sd: np.ndarray, v_max, a_max, points: int = 16):
-    """Peak |q̇_j| / v_max,j and |q̈_j| / a_max,j of the constant-path-acceleration timing,
-    evaluated at ``points`` equally spaced path positions per grid segment (ends included):
-    there ṡ² = ṡ_i² + 2 s̈_i (s − s_i) is linear in s, q̇ = q'(s) ṡ, q̈ = q'(s) s̈_i + q''(s) ṡ²."""
+def _segment_errors(spline, grid: np.ndarray, sd: np.ndarray, v_max, a_max, points: int = 16):
+    """Per grid segment i (M − 1,): the overshoot r_i and the coefficient change c_i of the
+    constant-path-acceleration timing through (s_i, ṡ_i).
+
+    r_i = max(|q̇_j| / v_max,j, √(|q̈_j| / a_max,j)) at ``points`` equally spaced path
+    positions of the segment (ends included) and at every spline knot inside it (q'' is
+    piecewise linear, so its peaks are knots: a cusp of a dense path can be far shorter than
+    a grid segment). There ṡ² = ṡ_i² + 2 s̈_i (s − s_i) is linear in s, q̇ = q'(s) ṡ and
+    q̈ = q'(s) s̈_i + q''(s) ṡ²; at a cusp q'(s) = 0 only q''ṡ² remains, which bounds ṡ by
+    √(a_max / |q''|). r_i ≤ 1: within the limits; r_i > 1 is the time dilation t → r_i t
+    that brings the segment back (q̇ scales by 1/r, q̈ by 1/r²).
+
+    c_i = max_j |Δq'_j| ṡ / v_max,j + (|Δq'_j| |s̈_i| + |Δq''_j| ṡ²) / a_max,j, Δ the change
+    from s_i to s_{i+1} and ṡ the larger end value: how much the constraint terms change
+    across the segment, relative to the limits. TOPP-RA holds s̈ constant on a segment, so
+    where c_i is large (near a stop or a reversal: q' and q'' swing within a few segments)
+    its timing loses time against the optimum, in proportion to Δs_i.
+    """
     ds = np.diff(grid)
+    m = len(ds)
     sdd = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
     frac = np.linspace(0.0, 1.0, points)
-    s = (grid[:-1, None] + ds[:, None] * frac).ravel()
-    x = np.maximum((sd[:-1, None] ** 2 + 2.0 * (sdd * ds)[:, None] * frac).ravel(), 0.0)
+    knots = spline.cspl.x[1:-1]
+    k_seg = np.clip(np.searchsorted(grid, knots, side="right") - 1, 0, m - 1)
+    seg = np.concatenate([np.repeat(np.arange(m), points), k_seg])
+    s = np.concatenate([(grid[:-1, None] + ds[:, None] * frac).ravel(), knots])
+    x = np.maximum(sd[seg] ** 2 + 2.0 * sdd[seg] * (s - grid[seg]), 0.0)
     _, dq, ddq = _spline_derivatives(spline, s)
     qd = dq * np.sqrt(x)[:, None]
-    qdd = dq * np.repeat(sdd, points)[:, None] + ddq * x[:, None]
-    return float(np.max(np.abs(qd) / v_max)), float(np.max(np.abs(qdd) / a_max))
+    qdd = dq * sdd[seg][:, None] + ddq * x[:, None]
+    r = np.maximum(np.max(np.abs(qd) / v_max, axis=1), np.sqrt(np.max(np.abs(qdd) / a_max, axis=1)))
+    ratios = np.max(r[: m * points].reshape(m, points), axis=1)
+    np.maximum.at(ratios, k_seg, r[m * points :])
+    d1 = np.abs(dq[points - 1 : m * points : points] - dq[0 : m * points : points])
+    d2 = np.abs(ddq[points - 1 : m * points : points] - ddq[0 : m * points : points])
+    x_end = np.maximum(sd[:-1], sd[1:]) ** 2
+    change = np.max(
+        d1 * np.sqrt(x_end)[:, None] / v_max + (d1 * np.abs(sdd)[:, None] + d2 * x_end[:, None]) / a_max,
+        axis=1,
+    )
+    return ratios, change
+
+
+def _initial_grid(knots: np.ndarray, points: int) -> np.ndarray:
+    """``points`` uniform segments on [0, 1] and the spline knots (the third derivative jumps
+    there), every knot interval shorter than one uniform segment cut into _PER_KNOT equal
+    pieces: where a dense path nearly stops or reverses, the chord-length knots crowd and q''
+    peaks over a stretch far shorter than a uniform segment."""
+    h = np.diff(knots)
+    short = np.flatnonzero(h < 1.0 / points)
+    frac = np.arange(1, _PER_KNOT) / _PER_KNOT
+    cuts = (knots[short, None] + h[short, None] * frac).ravel()
+    return _merge(np.linspace(0.0, 1.0, points + 1), knots, cuts)
+
+
+def _merge(*parts) -> np.ndarray:
+    """Sorted union of the path positions, points closer than 10⁻¹² merged."""
+    grid = np.unique(np.concatenate(parts))
+    return grid[np.concatenate([[True], np.diff(grid) > 1e-12])]
+
+
+def _refine(grid: np.ndarray, ratios: np.ndarray, change: np.ndarray) -> np.ndarray:
+    """The grid with points inserted where the solved timing is off: a segment that
+    overshoots (r_i > 1 + _REFINE_TOL) is cut into ⌈2 (r_i − 1) / _REFINE_TOL⌉ equal pieces,
+    one whose constraint terms change too much (c_i > _CHANGE) into ⌈2 c_i / _CHANGE⌉, at
+    most 16 (both errors shrink with the segment length); its neighbours are bisected (the
+    solved ṡ there changes too)."""
+    need = np.maximum(
+        np.where(ratios > 1.0 + _REFINE_TOL, np.ceil(2.0 * (ratios - 1.0) / _REFINE_TOL), 1.0),
+        np.where(change > _CHANGE, np.ceil(2.0 * change / _CHANGE), 1.0),
+    )
+    pieces = np.minimum(need, 16).astype(int)
+    bad = np.flatnonzero(pieces > 1)
+    near = np.setdiff1d(np.concatenate([bad - 1, bad + 1]), bad)
+    near = near[(near >= 0) & (near < len(ratios))]
+    cuts = [grid[i] + (grid[i + 1] - grid[i]) * np.arange(1, pieces[i]) / pieces[i] for i in bad]
+    return _merge(grid, (grid[near] + grid[near + 1]) / 2, *cuts)
 
 
 @functools.lru_cache(maxsize=32)
@@ -143,8 +216,9 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
         q, q̇, q̈ from the retimed spline; ``info``: duration [s], peak_jerk [rad/s³]
         (max over joints of |Δq̈| / dt on the samples), velocity_ratio and
         acceleration_ratio (max |q̇_j| / v_max,j and |q̈_j| / a_max,j, ≤ 1.005), rounds
-        (verifications on the samples), solves (TOPP-RA), time_dilation k (≥ 1, the
-        duration over the grid optimum's), gridpoints, solve_time [s].
+        (verifications on the samples), solves (TOPP-RA, one per grid refinement),
+        time_dilation k (≥ 1, the duration over the last grid optimum's), gridpoints (of
+        the last grid), solve_time [s].
 
     Raises
     ------
@@ -168,13 +242,13 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
     ss = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Q, axis=0), axis=1))])
     ss /= ss[-1]
     spline = ta.SplineInterpolator(ss, Q)
-    points = min(max(_GRID, 10 * Q.shape[0]), 1000)
+    grid = _initial_grid(ss, min(max(_GRID, 10 * Q.shape[0]), 1000))
+    constraints = list(_constraints(tuple(v_max), tuple(a_max)))
     start = time.perf_counter()
     solves = 0
     while True:
         solves += 1
-        grid = np.linspace(0.0, 1.0, points + 1)
-        instance = algo.TOPPRA(list(_constraints(tuple(v_max), tuple(a_max))), spline, gridpoints=grid)
+        instance = algo.TOPPRA(constraints, spline, gridpoints=grid)
         _, sd, _ = instance.compute_parameterization(0.0, 0.0)
         if sd is None or not np.all(np.isfinite(sd)):
             raise InfeasibleProblem(
@@ -183,12 +257,13 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
                 solver="toppra",
             )
         sd = np.maximum(sd, 0.0)
-        # predicted overshoot (16 path points per segment): dilate before the dense sampling
-        ratio_v, ratio_a = _peak_ratios(spline, grid, sd, v_max, a_max)
-        dilation = max(1.0, max(ratio_v, np.sqrt(ratio_a)) * 1.001)
-        if dilation <= _RESOLVE or points >= 4 * _GRID:
+        # predicted overshoot per segment: refine the grid where it is large, dilate the rest
+        ratios, change = _segment_errors(spline, grid, sd, v_max, a_max)
+        dilation = max(1.0, float(np.max(ratios)) * 1.001)
+        refine = np.max(ratios) > 1.0 + _REFINE_TOL or np.max(change) > _CHANGE
+        if not refine or solves > _REFINE_ROUNDS:
             break
-        points *= 4  # a large dilation: one more solve on a grid 4× as fine (overshoot ∝ Δs)
+        grid = _refine(grid, ratios, change)
     rounds = 0
     while True:
         rounds += 1
