@@ -11,22 +11,25 @@ them. :func:`retime` evaluates each solution exactly (constant path acceleration
 grid segment, as toppra's ``ParametrizeConstAccel``) and refines the grid where it is off
 (adaptive refinement, at most 6 solves; TOPP-RA's cost is linear in the gridpoints):
 
-* the first grid is ≥ 120 uniform segments plus the spline knots, knot intervals shorter
-  than a segment cut in 4: a dense path that nearly stops or reverses crowds its
-  chord-length knots, and q'' peaks there over a stretch far shorter than a segment;
-* a segment whose predicted overshoot r_i = max(|q̇_j|/v_max,j, √(|q̈_j|/a_max,j)) (at 16
-  points and at the knots inside it) exceeds 1.005 is cut into pieces (the overshoot
-  shrinks with the segment length), and so is one whose constraint terms q'ṡ, q's̈, q''ṡ²
-  change across it by more than half the limits (there the constant s̈ per segment loses
-  time against the optimum: near a stop or a reversal, where q'(s) → 0 and q''(s) is large
-  and ṡ is bounded by √(a_max / |q''|)); neighbours are bisected; then TOPP-RA re-solves.
+* the first grid is ≥ 120 uniform segments, and every knot interval shorter than one of
+  them is cut in 4: a dense path that nearly stops or reverses crowds its chord-length
+  knots, and q'' peaks there over a stretch far shorter than a segment;
+* per segment, the overshoot r_i = max(|q̇_j|/v_max,j, √(|q̈_j|/a_max,j)) is predicted at
+  16 points and at the knots inside it, and the change c_i of the constraint terms q'ṡ,
+  q's̈, q''ṡ² across it, relative to the limits (where it is large the one constant s̈
+  per segment loses time against the optimum: near a stop or a reversal, where q'(s) → 0,
+  q''(s) is large and ṡ is bounded by √(a_max / |q''|));
+* the grid is refined (segments with r_i > 1.0025 or c_i > 0.75 cut into pieces, their
+  neighbours bisected) and TOPP-RA re-solves while some c_i > 0.75 or max r_i exceeds
+  1.03 on the first grid, 1.005 on a refined one. A sparse smooth path (10 random
+  waypoints) keeps its one solve and a dilation k ≈ 1.02; dense reversals refine locally.
 
-Only the small remainder (≤ 0.5 % predicted, once refined) is removed by a uniform time dilation t → k t,
-k = max r_i·(1 + 10⁻³): ṡ → ṡ/k and s̈ → s̈/k² on every segment scale every q̇ by 1/k and
-every q̈ by 1/k² exactly. The returned samples are verified and dilated again if needed,
-until both limits hold to 0.5 %. On 10 random waypoints one solve suffices (k ≈ 1.004); on
-the reversal q = sin(πs) through 151 samples two solves give 1.410 s against the optimum
-1.4 s (one uniform dilation of a 1000-point solution gave 2.82 s).
+The remainder is removed by a uniform time dilation t → k t, k = max r_i·(1 + 10⁻³):
+ṡ → ṡ/k and s̈ → s̈/k² on every segment scale every q̇ by 1/k and every q̈ by 1/k²
+exactly. The returned samples are verified and dilated again if needed, until both limits
+hold to 0.5 %. On the reversal q = sin(πs) through 151 samples (optimum 1.4 s: two
+trapezoids) two solves give 1.410 s; one uniform dilation of a 1000-point solution gave
+2.82 s (k = 2.04).
 """
 
 from __future__ import annotations
@@ -45,8 +48,9 @@ __all__ = ["retime"]
 _TOL = 0.005
 _ROUNDS = 8
 _GRID = 120
+_RESOLVE = 1.03
 _REFINE_TOL = 0.005
-_CHANGE = 0.5
+_CHANGE = 0.75
 _REFINE_ROUNDS = 5
 _PER_KNOT = 4
 
@@ -130,17 +134,26 @@ def _segment_errors(spline, grid: np.ndarray, sd: np.ndarray, v_max, a_max, poin
     frac = np.linspace(0.0, 1.0, points)
     knots = spline.cspl.x[1:-1]
     k_seg = np.clip(np.searchsorted(grid, knots, side="right") - 1, 0, m - 1)
-    seg = np.concatenate([np.repeat(np.arange(m), points), k_seg])
     s = np.concatenate([(grid[:-1, None] + ds[:, None] * frac).ravel(), knots])
-    x = np.maximum(sd[seg] ** 2 + 2.0 * sdd[seg] * (s - grid[seg]), 0.0)
+    x = np.concatenate(
+        [
+            (sd[:-1, None] ** 2 + 2.0 * (sdd * ds)[:, None] * frac).ravel(),
+            sd[k_seg] ** 2 + 2.0 * sdd[k_seg] * (knots - grid[k_seg]),
+        ]
+    )
+    x = np.maximum(x, 0.0)
     _, dq, ddq = _spline_derivatives(spline, s)
-    qd = dq * np.sqrt(x)[:, None]
-    qdd = dq * sdd[seg][:, None] + ddq * x[:, None]
-    r = np.maximum(np.max(np.abs(qd) / v_max, axis=1), np.sqrt(np.max(np.abs(qdd) / a_max, axis=1)))
-    ratios = np.max(r[: m * points].reshape(m, points), axis=1)
-    np.maximum.at(ratios, k_seg, r[m * points :])
-    d1 = np.abs(dq[points - 1 : m * points : points] - dq[0 : m * points : points])
-    d2 = np.abs(ddq[points - 1 : m * points : points] - ddq[0 : m * points : points])
+    qd = np.abs(dq * np.sqrt(x)[:, None]) / v_max
+    qdd = (
+        np.abs(dq * np.concatenate([np.repeat(sdd, points), sdd[k_seg]])[:, None] + ddq * x[:, None]) / a_max
+    )
+    end = m * points
+    ratios = np.maximum(
+        np.max(qd[:end].reshape(m, -1), axis=1), np.sqrt(np.max(qdd[:end].reshape(m, -1), axis=1))
+    )
+    np.maximum.at(ratios, k_seg, np.maximum(np.max(qd[end:], axis=1), np.sqrt(np.max(qdd[end:], axis=1))))
+    d1 = np.abs(dq[points - 1 : end : points] - dq[0:end:points])
+    d2 = np.abs(ddq[points - 1 : end : points] - ddq[0:end:points])
     x_end = np.maximum(sd[:-1], sd[1:]) ** 2
     change = np.max(
         d1 * np.sqrt(x_end)[:, None] / v_max + (d1 * np.abs(sdd)[:, None] + d2 * x_end[:, None]) / a_max,
@@ -150,15 +163,15 @@ def _segment_errors(spline, grid: np.ndarray, sd: np.ndarray, v_max, a_max, poin
 
 
 def _initial_grid(knots: np.ndarray, points: int) -> np.ndarray:
-    """``points`` uniform segments on [0, 1] and the spline knots (the third derivative jumps
-    there), every knot interval shorter than one uniform segment cut into _PER_KNOT equal
-    pieces: where a dense path nearly stops or reverses, the chord-length knots crowd and q''
-    peaks over a stretch far shorter than a uniform segment."""
+    """``points`` uniform segments on [0, 1], and every knot interval shorter than one of
+    them cut into _PER_KNOT equal pieces (its knots included): where a dense path nearly
+    stops or reverses, the chord-length knots crowd and q'' peaks over a stretch far
+    shorter than a uniform segment."""
     h = np.diff(knots)
     short = np.flatnonzero(h < 1.0 / points)
-    frac = np.arange(1, _PER_KNOT) / _PER_KNOT
+    frac = np.arange(0, _PER_KNOT + 1) / _PER_KNOT
     cuts = (knots[short, None] + h[short, None] * frac).ravel()
-    return _merge(np.linspace(0.0, 1.0, points + 1), knots, cuts)
+    return _merge(np.linspace(0.0, 1.0, points + 1), cuts)
 
 
 def _merge(*parts) -> np.ndarray:
@@ -167,22 +180,25 @@ def _merge(*parts) -> np.ndarray:
     return grid[np.concatenate([[True], np.diff(grid) > 1e-12])]
 
 
-def _refine(grid: np.ndarray, ratios: np.ndarray, change: np.ndarray) -> np.ndarray:
+def _refine(grid: np.ndarray, ratios: np.ndarray, change: np.ndarray, knots: np.ndarray) -> np.ndarray:
     """The grid with points inserted where the solved timing is off: a segment that
-    overshoots (r_i > 1 + _REFINE_TOL) is cut into ⌈2 (r_i − 1) / _REFINE_TOL⌉ equal pieces,
-    one whose constraint terms change too much (c_i > _CHANGE) into ⌈2 c_i / _CHANGE⌉, at
-    most 16 (both errors shrink with the segment length); its neighbours are bisected (the
-    solved ṡ there changes too)."""
+    overshoots (r_i > 1 + _REFINE_TOL / 2, a margin: the re-solved ṡ shifts) is cut into
+    ⌈4 (r_i − 1) / _REFINE_TOL⌉ equal pieces and receives the spline knots inside it (the
+    third derivative jumps there), one whose constraint terms change too much
+    (c_i > _CHANGE) is cut into ⌈4 c_i / _CHANGE⌉, at most 16 (both errors shrink with the
+    segment length); its neighbours are bisected (the solved ṡ there changes too)."""
+    over = ratios > 1.0 + _REFINE_TOL / 2
     need = np.maximum(
-        np.where(ratios > 1.0 + _REFINE_TOL, np.ceil(2.0 * (ratios - 1.0) / _REFINE_TOL), 1.0),
-        np.where(change > _CHANGE, np.ceil(2.0 * change / _CHANGE), 1.0),
+        np.where(over, np.ceil(4.0 * (ratios - 1.0) / _REFINE_TOL), 1.0),
+        np.where(change > _CHANGE, np.ceil(4.0 * change / _CHANGE), 1.0),
     )
     pieces = np.minimum(need, 16).astype(int)
     bad = np.flatnonzero(pieces > 1)
     near = np.setdiff1d(np.concatenate([bad - 1, bad + 1]), bad)
     near = near[(near >= 0) & (near < len(ratios))]
     cuts = [grid[i] + (grid[i + 1] - grid[i]) * np.arange(1, pieces[i]) / pieces[i] for i in bad]
-    return _merge(grid, (grid[near] + grid[near + 1]) / 2, *cuts)
+    inside = over[np.clip(np.searchsorted(grid, knots, side="right") - 1, 0, len(ratios) - 1)]
+    return _merge(grid, (grid[near] + grid[near + 1]) / 2, knots[inside], *cuts)
 
 
 @functools.lru_cache(maxsize=32)
@@ -260,10 +276,11 @@ def retime(path, *, v_max, a_max, dt: float = 1e-3, arm=None) -> Trajectory:
         # predicted overshoot per segment: refine the grid where it is large, dilate the rest
         ratios, change = _segment_errors(spline, grid, sd, v_max, a_max)
         dilation = max(1.0, float(np.max(ratios)) * 1.001)
-        refine = np.max(ratios) > 1.0 + _REFINE_TOL or np.max(change) > _CHANGE
+        # the first grid's overshoot is dilated away when small, a refined grid's only when tiny
+        refine = np.max(ratios) > (_RESOLVE if solves == 1 else 1.0 + _REFINE_TOL) or np.max(change) > _CHANGE
         if not refine or solves > _REFINE_ROUNDS:
             break
-        grid = _refine(grid, ratios, change)
+        grid = _refine(grid, ratios, change, spline.cspl.x[1:-1])
     rounds = 0
     while True:
         rounds += 1
