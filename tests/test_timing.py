@@ -225,3 +225,20 @@ def test_dense_back_and_forth_path_is_no_slower_than_a_sparse_one():
     _within_limits(dense, v_max, a_max)
     _within_limits(sparse, v_max, a_max)
     assert dense.duration <= 1.02 * sparse.duration
+
+
+@pytest.mark.parametrize("K", [21, 301])
+def test_out_and_back_on_a_line_stops_at_the_cusp(K):
+    """q = q0 + d sin(πu): a straight joint-space line out and back, every joint reverses at
+    once (q'(s) = 0 at the cusp, the path must stop). On the line q = q0 + d σ the limits
+    are σ̇ ≤ V = min_j v_j/|d_j|, σ̈ ≤ A = min_j a_j/|d_j|, so the optimum is two
+    trapezoids of length 1: 2 (1/V + V/A) (cruise reached: 1 > V²/A)."""
+    d, v_max, a_max = np.array([0.8, -0.5, 0.3]), np.array([1.0, 0.6, 0.9]), np.array([4.0, 2.0, 5.0])
+    V, A = np.min(v_max / np.abs(d)), np.min(a_max / np.abs(d))
+    assert 1.0 > V**2 / A
+    W = d * np.sin(np.pi * np.linspace(0.0, 1.0, K))[:, None]
+    timed = retime(W, v_max=v_max, a_max=a_max)
+    assert timed.duration == pytest.approx(2.0 * (1.0 / V + V / A), rel=0.015)
+    _within_limits(timed, v_max, a_max)
+    i = np.argmax(timed.q @ d)
+    assert np.linalg.norm(timed.qd[i]) < 0.05 * np.linalg.norm(v_max)
