@@ -211,9 +211,12 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     tol = LIMIT_TOL
-    wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
+    if np.ndim(w) == 1:  # one pose (interval scans): Python floats are cheaper operands
+        wx, wy, wz = (float(v) for v in w)
+    else:
+        wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
     th1 = np.asarray(th1, dtype=float)
-    shape = np.broadcast_shapes(wx.shape, th1.shape)
+    shape = np.broadcast_shapes(np.shape(wx), th1.shape)
     c1, s1 = np.cos(th1), np.sin(th1)
     vx, vy = wx - ls * c1, wy - ls * s1
     d2 = vx * vx + vy * vy + wz * wz
@@ -229,7 +232,7 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     th4 = np.arccos(c4)
     s4 = np.sqrt(1.0 - c4 * c4)
     gamma = np.arctan2(b_, a_)
-    c_d = np.clip(np.nan_to_num(ratio), -1.0, 1.0)
+    c_d = np.clip(np.where(rr > 0.0, ratio, 0.0), -1.0, 1.0)  # rr = 0: no branch (exists1 False)
     delta = np.arccos(c_d)
     sig = np.array([1.0, -1.0])
     ex = lambda x: np.asarray(x)[..., None]  # noqa: E731 - broadcast over the branch axis
@@ -246,13 +249,18 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     fx, fy, fz = (ex(vx) - lu * ux) / lf, (ex(vy) - lu * uy) / lf, (ex(wz) - lu * uz) / lf
     x2x, x2y, x2z = s2 * c1b, s2 * s1b, c2
     y3, x3 = fx * x2x + fy * x2y + fz * x2z, -(fx * s1b - fy * c1b)
-    th3 = _wrap_arr(np.arctan2(y3, x3), lower[2])
-    c3, s3 = _unit(x3, y3)
+    th3_raw = np.arctan2(y3, x3)
+    th3 = _wrap_arr(th3_raw, lower[2])
+    c3, s3 = np.cos(th3_raw), np.sin(th3_raw)
     X3x, X3y, X3z = -s3 * x2x + c3 * s1b, -s3 * x2y - c3 * c1b, -s3 * x2z
     Z3x, Z3y, Z3z = c3 * x2x + s3 * s1b, c3 * x2y - s3 * c1b, c3 * x2z
     X4x, X4y, X4z = c4b * X3x + s4b * ux, c4b * X3y + s4b * uy, c4b * X3z + s4b * uz
     Z4x, Z4y, Z4z = -s4b * X3x + c4b * ux, -s4b * X3y + c4b * uy, -s4b * X3z + c4b * uz
-    r = [[ex(R[..., i, j]) for j in range(3)] for i in range(3)]
+    r = (
+        np.asarray(R).tolist()
+        if np.ndim(R) == 2
+        else [[ex(R[..., i, j]) for j in range(3)] for i in range(3)]
+    )
     nx = X4x * r[0][0] + X4y * r[1][0] + X4z * r[2][0]
     ox = X4x * r[0][1] + X4y * r[1][1] + X4z * r[2][1]
     ax = X4x * r[0][2] + X4y * r[1][2] + X4z * r[2][2]
@@ -260,8 +268,9 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     oy = -(Z3x * r[0][1] + Z3y * r[1][1] + Z3z * r[2][1])
     ay = -(Z3x * r[0][2] + Z3y * r[1][2] + Z3z * r[2][2])
     oz = Z4x * r[0][1] + Z4y * r[1][1] + Z4z * r[2][1]
-    th5 = _wrap_arr(np.arctan2(-oy, -ox), lower[4])
-    c5, s5 = _unit(-ox, -oy)
+    th5_raw = np.arctan2(-oy, -ox)
+    th5 = _wrap_arr(th5_raw, lower[4])
+    c5, s5 = np.cos(th5_raw), np.sin(th5_raw)
     th6 = np.arctan2(-oz, -c5 * ox - s5 * oy)
     th7 = np.arctan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay)
     q = np.empty(shape + (2, 7))
@@ -273,11 +282,11 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     q[..., 5] = th6
     q[..., 6] = th7
     inlim = (q >= lower - tol) & (q <= upper + tol)
-    exists = np.broadcast_to(ex(exists1), shape + (2,))
+    exists = np.repeat(np.reshape(exists1, shape + (1,)), 2, axis=-1)
     margin = _circular_margin(q[..., _SCANNED], lower[_SCANNED], upper[_SCANNED]) if margins else None
     if clip:
         np.clip(q, lower, upper, out=q)
-    q[~exists] = np.nan
+    np.copyto(q, np.nan, where=~exists[..., None])
     if margins:
         return q, exists, inlim, margin
     return q, exists, inlim
@@ -287,16 +296,15 @@ _SCANNED = [2, 4, 5, 6]  # θ3, θ5, θ6, θ7: the limits without a closed form 
 
 
 def _circular_margin(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Signed angular distance of x to the arc [lo, hi]: positive inside, negative outside."""
-    x = lo + np.mod(x - lo, _TWO_PI)
-    return np.where(x <= hi, np.minimum(x - lo, hi - x), -np.minimum(x - hi, lo + _TWO_PI - x))
+    """Signed angular distance of x to the arc [lo, hi]: positive inside, negative outside.
 
-
-def _unit(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(cos, sin) of atan2(y, x) without trigonometric calls; (1, 0) where x = y = 0."""
-    h = np.hypot(x, y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(h > 0.0, x / h, 1.0), np.where(h > 0.0, y / h, 0.0)
+    r − |d|, with r = (hi − lo)/2 the half-width and d = x − (lo + hi)/2 wrapped into
+    [−π, π] (its circular offset from the arc's centre): min(x − lo, hi − x) inside, minus
+    the circular distance to the nearer end outside.
+    """
+    d = x - 0.5 * (lo + hi)
+    d -= _TWO_PI * np.rint(d * (1.0 / _TWO_PI))
+    return 0.5 * (hi - lo) - np.abs(d)
 
 
 def _wrap_arr(x: np.ndarray, lo: float) -> np.ndarray:
