@@ -29,6 +29,7 @@ _FD_STEP = 1e-7  # rad, finite-difference step of the 1-D Newton refinement in n
 _NEWTON_ITERS = 30
 _SAME_TOL = 1e-9  # rad: q_ref closer than this to the solution at θ1 = q_ref[0] is that solution
 _ORTHO_TOL = 1e-6  # as planner._checks.as_pose
+_PROBE_LEVELS = 7  # θ1 ± 0.03·2^i, i < 7, probed for a first distance bound when θ1 = q_ref[0] has none
 _BATCH_CHUNK = 8192  # poses per vectorized pass in solve_batch
 
 
@@ -219,6 +220,8 @@ class ArmarIK:
         # the solutions at θ1 = q_ref[0] bound the minimum, D* ≤ U; and D ≥ w_1 (θ1 − q_ref,1)²
         # keeps the minimizer within |θ1 − q_ref,1| ≤ √(U / w_1): only that window is scanned
         window = None
+        if not len(at_ref) and wts[0] > 0:
+            at_ref = self._probe(T, q_ref[0])
         if len(at_ref) and wts[0] > 0:
             bound = float(np.min((((at_ref - q_ref) ** 2) * wts).sum(axis=1)))
             r = math.sqrt(bound / wts[0]) * (1 + 1e-9) + 1e-12
@@ -228,6 +231,16 @@ class ArmarIK:
             sc = self.scan(T)  # the solution at q_ref[0] sat on a limit: scan everything
         self._require(sc, T)
         return self._nearest_in(sc, T, q_ref, wts)[0]
+
+    def _probe(self, T, theta1: float) -> np.ndarray:
+        """Feasible solutions (k, 7) at the nearest of θ1 ± 0.03·2^i rad (i = 0…6) that has any:
+        any feasible solution bounds the distance minimum, so it is only a cheap start."""
+        for i in range(_PROBE_LEVELS):
+            d = 0.03 * 2.0**i
+            sols = [q for t in (theta1 - d, theta1 + d) for q in self.solve(T, t)]
+            if sols:
+                return np.array(sols)
+        return np.empty((0, 7))
 
     def _nearest_in(self, sc: Scan, T, q_ref, wts, *, restrict=None) -> tuple[np.ndarray, int, float]:
         """Minimize D(θ1) = Σ w_j (q_j(θ1) − q_ref,j)² over the intervals of ``sc``.
