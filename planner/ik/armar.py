@@ -447,14 +447,15 @@ def _newton_min(D, t: float, a: float, b: float, lo: float, hi: float) -> float:
     D' and D'' by central differences (step ``_FD_STEP``, smaller near the interval ends
     where the closed form can be √-singular); the bracket shrinks on the sign of D', and
     a Newton step leaving it, or a non-convex D, is replaced by bisection. Stops when
-    the step is below 1e-12 rad. When D' < 0 (> 0) at θ and the far bracket end is still
-    the original one, D falling into that end (D(end) < D(end ∓ h)) returns the end at
-    once: on the single-minimum bracket the shrinking already assumes, the minimum is
-    there, and bisection would only converge to it in ~30 halvings.
+    the step is below 1e-12 rad. When a step is rejected, or from the third iteration on,
+    and D' < 0 (> 0) at θ while the far bracket end is still the original one, D falling
+    into that end (D(end) < D(end ∓ h)) returns the end at once: on the single-minimum
+    bracket the shrinking already assumes, the minimum is there, and bisection (or Newton
+    next to a √-singular end) would only creep to it in ~30 steps.
     """
     a0, b0 = a, b
     checked = set()
-    for _ in range(_NEWTON_ITERS):
+    for it in range(_NEWTON_ITERS):
         h = max(min(_FD_STEP, 0.1 * (t - lo), 0.1 * (hi - t)), 1e-12)
         dm, d0, dp = D(t - h), D(t), D(t + h)
         d1 = (dp - dm) / (2.0 * h)
@@ -464,9 +465,10 @@ def _newton_min(D, t: float, a: float, b: float, lo: float, hi: float) -> float:
         elif d1 < 0:
             a = t
         new = t - d1 / d2 if (d2 > 0 and math.isfinite(d1)) else 0.5 * (a + b)
-        if not a < new < b:
+        if not a < new < b or it >= 2:
             # descending towards an untouched bracket end: if D still falls into that end,
-            # the bisection would only converge to it (~30 halvings); return it at once
+            # bisection (or Newton next to a √-singular end) would only creep to it in ~30
+            # steps; return it at once
             end = b0 if (d1 < 0 and b == b0) else a0 if (d1 > 0 and a == a0) else None
             if end is not None and end not in checked:
                 checked.add(end)
@@ -474,6 +476,7 @@ def _newton_min(D, t: float, a: float, b: float, lo: float, hi: float) -> float:
                 inner = end - e if end == b0 else end + e
                 if D(end) < D(inner):
                     return end
+        if not a < new < b:
             new = 0.5 * (a + b)
         if abs(new - t) < 1e-12 or b - a < 1e-12:
             return new
