@@ -193,25 +193,31 @@ def _hidden_windows(lengths, lower, upper, w, R, theta, base_ok, margin) -> np.n
     The search (:func:`_section_search`) maximizes the smallest margin (windows) or its
     negative (dips) by vectorized 33-point sections; returns the θ1 values found.
     """
-    brackets = []  # (lo, hi, branch, sign) of every cell to search
-    for s in (0, 1):
-        m = np.where(base_ok[:, s, None], margin[:, s], np.nan)  # (M, 4)
-        d = np.abs(np.diff(m, axis=0))  # (M − 1, 4) change over each cell
-        dpad = np.concatenate([d[:1], d, d[-1:]], axis=0)
-        with np.errstate(invalid="ignore"):
-            S = np.fmax(np.fmax(dpad[:-2], dpad[1:-1]), dpad[2:])  # (M − 1, 4)
-            lo_end, hi_end = np.fmin(m[:-1], m[1:]), np.fmax(m[:-1], m[1:])
-            both = base_ok[:-1, s] & base_ok[1:, s]
-            feas = ~(m < 0).any(axis=1)
-            viol_any = (m[:-1] < 0) | (m[1:] < 0)
-            window = both & ~feas[:-1] & ~feas[1:] & np.all(~viol_any | (hi_end + 2 * S >= 0), axis=1)
-            dip = both & feas[:-1] & feas[1:] & np.any(lo_end - 2 * S <= 0, axis=1)
-        for cells, sign in ((np.flatnonzero(window), 1.0), (np.flatnonzero(dip), -1.0)):
-            brackets += [(theta[c], theta[c + 1], s, sign) for c in cells]
-    if not brackets:
+    # both branches at once: arrays (M, 2, 4) of the margins, (M − 1, 2, 4) per cell
+    m = np.where(base_ok[..., None], margin, np.nan)
+    d = np.abs(np.diff(m, axis=0))  # change over each cell
+    dpad = np.concatenate([d[:1], d, d[-1:]], axis=0)
+    with np.errstate(invalid="ignore"):
+        S = np.fmax(np.fmax(dpad[:-2], dpad[1:-1]), dpad[2:])
+        lo_end, hi_end = np.fmin(m[:-1], m[1:]), np.fmax(m[:-1], m[1:])
+        both = base_ok[:-1] & base_ok[1:]  # (M − 1, 2)
+        neg = m < 0
+        feas = ~neg.any(axis=-1)
+        viol_any = neg[:-1] | neg[1:]
+        window = both & ~feas[:-1] & ~feas[1:] & np.all(~viol_any | (hi_end + 2 * S >= 0), axis=-1)
+        dip = both & feas[:-1] & feas[1:] & np.any(lo_end - 2 * S <= 0, axis=-1)
+    # brackets (lo, hi, branch, sign) of every cell to search, ordered by branch, then windows
+    # before dips, then θ1 (the order of the former per-branch loop)
+    cw, sw = np.nonzero(window)
+    cd, sd = np.nonzero(dip)
+    if not (cw.size or cd.size):
         return np.empty(0)
-    a, b, br, sg = (np.array(x) for x in zip(*brackets, strict=True))
-    return _section_search(lengths, lower, upper, w, R, a, b, br.astype(int), sg)
+    cells = np.concatenate([cw, cd])
+    br = np.concatenate([sw, sd])
+    sg = np.concatenate([np.ones(cw.size), -np.ones(cd.size)])
+    order = np.lexsort((cells, -sg, br))
+    cells, br, sg = cells[order], br[order], sg[order]
+    return _section_search(lengths, lower, upper, w, R, theta[cells], theta[cells + 1], br, sg)
 
 
 def _section_search(lengths, lower, upper, w, R, a, b, br, sign) -> np.ndarray:
