@@ -200,7 +200,8 @@ class ArmarIK:
         interval ends and every local minimum of the distance on the scan grid, each
         refined by safeguarded Newton iterations (finite-difference derivatives of the
         closed form, bracketed by the neighbouring grid points) to ~1e-12 rad in θ1.
-        When θ1 = q_ref[0] has a solution, its distance U bounds the minimum and
+        When θ1 = q_ref[0] has a solution (else the nearest of θ1 = q_ref[0] ± 0.03·2^i,
+        i < 7, that has one), its distance U bounds the minimum and
         D ≥ w_1 (θ1 − q_ref,1)² confines the search to |θ1 − q_ref,1| ≤ √(U / w_1).
         Near the stretched arm (θ4 → 0) dq/dθ1 is unbounded and the distance is exact
         only to ~1e-8.
