@@ -211,12 +211,13 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     tol = LIMIT_TOL
+    th1 = np.asarray(th1, dtype=float)
     if np.ndim(w) == 1:  # one pose (interval scans): Python floats are cheaper operands
         wx, wy, wz = (float(v) for v in w)
+        shape = th1.shape
     else:
         wx, wy, wz = w[..., 0], w[..., 1], w[..., 2]
-    th1 = np.asarray(th1, dtype=float)
-    shape = np.broadcast_shapes(np.shape(wx), th1.shape)
+        shape = np.broadcast_shapes(wx.shape, th1.shape)
     c1, s1 = np.cos(th1), np.sin(th1)
     vx, vy = wx - ls * c1, wy - ls * s1
     d2 = vx * vx + vy * vy + wz * wz
