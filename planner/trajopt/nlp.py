@@ -271,7 +271,7 @@ def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m:
         lam = ca.SX.sym("lam", end.size1_out(0))
         end_hess = ca.Function("end_hess", [qs, ps, lam], [ca.hessian(ca.dot(lam, end(qs, ps)), qs)[0]])
         last = (K - 1) * n
-        H_end = end_hess(x[last : last + n], p, lam_g[3 * n * N :])
+        H_end = end_hess(x[last : last + n], p, lam_g[3 * n * N : 3 * n * N + end.size1_out(0)])
         S_end = ca.DM(ca.Sparsity.triplet(n, layout.size, list(range(n)), list(range(last, last + n))), 1.0)
         E_idx = ca.mtimes([S_end.T, ca.DM(H_end.sparsity(), ca.DM(range(1, 1 + H_end.nnz()))), S_end])
     sparsity = ca.triu(C_idx + E_idx + diag_u).sparsity()  # the union, upper triangle
@@ -317,6 +317,16 @@ class HandNLP:
             g.append(end(Q[:, -1], p))
             lbg.append(np.zeros(end.size1_out(0)))
             ubg.append(np.zeros(3) if terminal == "position" else np.r_[np.zeros(6), np.inf])
+        # joint limits inside every interval, not only at the knots: the cubic
+        # q_k + h q'_k σ + h²/2 q''_k σ² + h³/6 u_k σ³ (σ ∈ [0, 1]) lies in the convex hull of
+        # its Bézier points q_k, P1, P2, q_{k+1}, so P1 = q_k + h q'_k / 3 and
+        # P2 = q_k + 2h q'_k / 3 + h² q''_k / 6 within the limits make it hold everywhere
+        # (linear rows; sufficient, and tight where the motion touches a limit at rest).
+        Q0, V0, A0 = Q[:, :-1], V[:, :-1], A[:, :-1]
+        for P in (Q0 + h / 3 * V0, Q0 + 2 * h / 3 * V0 + h**2 / 6 * A0):
+            g.append(P)
+            lbg.append(np.tile(arm.lower, N))
+            ubg.append(np.tile(arm.upper, N))
         f = h * ca.sumsqr(U)
         x = ca.veccat(Q, V, A, U)
         G = ca.veccat(*g)

@@ -10,6 +10,8 @@ onto its normalized jerks u ∈ R^{K−1} (the start state q0, 0, 0 substituted)
     minimize    h_s ‖u‖²                               (P = 2 h_s I: well conditioned)
     subject to  G_q[K−1] u = q_goal − q0,  G_v[K−1] u = 0,  G_a[K−1] u = 0
                 lower − q0 ≤ G_q[k] u ≤ upper − q0,  |G_v[k] u| ≤ v_max T,
+                lower − q0 ≤ (G_q + h/3 G_v)[k] u, (G_q + 2h/3 G_v + h²/6 G_a)[k] u ≤ upper − q0
+                (the Bézier points of each interval's cubic: the limits hold between knots),
                 |G_a[k] u| ≤ a_max T²   (k = 1 … K−2),   |u| ≤ j_max T³.
 
 The optimum of a convex QP is global, so never worse than a feasible seed. The dense
@@ -66,15 +68,20 @@ def _rows(Gq, Gv, Ga, q0j, lo, hi, vb, ab):
     """Inequalities G u ≤ b of one joint, each row scaled to unit norm, and their labels
     (block, knot, sign) for the multipliers."""
     inner = slice(1, Gq.shape[0] - 1)
+    h = 1.0 / (Gq.shape[0] - 1)
+    # Bézier points P1, P2 of the cubic on intervals 1 … K−2 (interval 0 starts at rest:
+    # its P1 = P2 = q0): within the limits, the whole interval is (see nlp.HandNLP)
+    hull = ((Gq + h / 3 * Gv)[inner], (Gq + 2 * h / 3 * Gv + h**2 / 6 * Ga)[inner])
     G, b, labels = [], [], []
-    for block, M, low, high in (("q", Gq, lo - q0j, hi - q0j), ("qd", Gv, -vb, vb), ("qdd", Ga, -ab, ab)):
+    blocks = [("q", Gq[inner], lo - q0j, hi - q0j), ("hull", hull[0], lo - q0j, hi - q0j)]
+    blocks += [("hull", hull[1], lo - q0j, hi - q0j), ("qd", Gv[inner], -vb, vb), ("qdd", Ga[inner], -ab, ab)]
+    for block, rows, low, high in blocks:
         if not np.isfinite(high):
             continue
-        rows = M[inner]
         norm = np.linalg.norm(rows, axis=1)
         G += [rows / norm[:, None], -rows / norm[:, None]]
         b += [high / norm, -low / norm]
-        ks = np.arange(1, M.shape[0] - 1)
+        ks = np.arange(1, Gq.shape[0] - 1)
         labels += [(block, k, 1.0, s) for k, s in zip(ks, 1.0 / norm, strict=True)]
         labels += [(block, k, -1.0, s) for k, s in zip(ks, 1.0 / norm, strict=True)]
     return np.vstack(G), np.concatenate(b), labels
@@ -159,7 +166,8 @@ def solve_joint_qp(layout: Layout, lb: np.ndarray, ub: np.ndarray, *, solver: st
         iterations = None if count is None or (j and iterations is None) else (iterations or 0) + count
         if sol.z is not None:
             for (block, k, sign, scale), z in zip(labels, sol.z, strict=True):
-                mult[("q", "qd", "qdd").index(block), k, j] += sign * scale * z
+                if block != "hull":  # the multipliers reported are those of the knot bounds
+                    mult[("q", "qd", "qdd").index(block), k, j] += sign * scale * z
         if sol.y is not None:
             mult[:3, -1, j] = sol.y
         if sol.z_box is not None and sol.z_box.size == N:
