@@ -33,9 +33,10 @@ def test_shipped_problem_meets_its_expectations(name):
         assert exp, f"{name}/{row}: empty expectation"
     for row in res.rows.values():
         # independent of the controller: the hand really is where FK says, within the limits
-        # up to the closed-form saturation (margin ≥ 0) and the retimed rows' resampling
+        # up to the closed-form saturation (margin ≥ 0) and the optimizer's tolerance (the
+        # optimum's cubic is bounded between its knots too)
         np.testing.assert_allclose(row.traj.x, p.arm.fk_batch(row.traj.q)[:, :3, 3], atol=1e-9)
-        assert row.metrics["limit_margin"] >= -1e-3, f"{name}/{row.name} leaves the joint limits"
+        assert row.metrics["limit_margin"] >= -1e-6, f"{name}/{row.name} leaves the joint limits"
 
 
 @pytest.mark.parametrize("name", NAMES)

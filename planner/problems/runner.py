@@ -27,7 +27,7 @@ Metrics of every row (:mod:`planner.metrics`):
 * ``straightness``; hand squared jerk ``jerk`` = ∫‖x⃛‖² dt [m²/s⁵]; ``normalized_jerk``;
 * ``limit_margin`` [rad] (< 0: a limit is exceeded); ``limit_hits``: steps at which the
   closed-form projection saturated a joint at its limit (the velocity discontinuity of
-  Hersch & Billard Fig. 7); ``limit_violation``: a hit, or a margin below −1e-3 rad
+  Hersch & Billard Fig. 7); ``limit_violation``: a hit, or a margin below −1e-6 rad
   (:data:`VIOLATION_TOL`);
 * ``gap`` = J / J* − 1 (:func:`planner.metrics.optimality_gap`; ``None`` for a follow
   problem, whose optimum is not a reach); ``final_error`` [m];
@@ -49,10 +49,10 @@ from planner.trajectory import Trajectory
 __all__ = ["Row", "ProblemResult", "run", "work_units", "check", "CONVERGE_TOL", "VIOLATION_TOL"]
 
 CONVERGE_TOL = 1e-3  # m: the VITE stop rule's 1 mm (issue 4)
-# rad: a limit margin below −VIOLATION_TOL is a violation. The optimizer enforces the
-# position limits at its knots; between them its piecewise cubic may overshoot by
-# O(h³) (seen: ≤ 1e-4 rad), which this tolerance does not count.
-VIOLATION_TOL = 1e-3
+# rad: a limit margin below −VIOLATION_TOL is a violation. The optimizer holds the position
+# limits everywhere (knots and the Bézier points of each interval) up to IPOPT's tolerance
+# (seen: −1e-8 rad); the tolerance leaves room for that, not for a real overshoot.
+VIOLATION_TOL = 1e-6
 
 
 @dataclass
