@@ -24,7 +24,17 @@ def test_hand_cost_optimum_stays_within_limits_between_knots():
     margin = np.minimum(opt.q - arm.lower, arm.upper - opt.q)
     assert margin.min() >= -1e-8  # IPOPT's own bound tolerance
     assert margin[:, 3].min() < 1e-3  # the elbow limit is active: the test can fail
+    assert opt.info["interval_limits"] == "bezier"  # re-solved with the interval rows
     np.testing.assert_allclose(arm.position(opt.q[-1]), target, atol=1e-8)
+
+
+def test_reach_inside_the_limits_keeps_the_knot_only_problem():
+    arm = pl.robots.armar7()
+    q0 = 0.5 * (arm.lower + arm.upper)
+    target = arm.position(q0) + [0.05, -0.04, 0.03]
+    opt = pl.trajopt.min_jerk(arm, q0, target=target, duration=1.0, knots=20, cost="hand", dt=1e-3)
+    assert opt.info["interval_limits"] == "knots"
+    assert pl.metrics.limit_margin(opt, arm) > 0
 
 
 @pytest.mark.parametrize("knots", [8, 20])

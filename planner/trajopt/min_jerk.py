@@ -19,13 +19,14 @@ import numpy as np
 from planner._checks import as_matrix, as_pose, as_vector
 from planner.errors import InvalidInput, NotConverged
 from planner.trajectory import Trajectory
-from planner.trajopt.nlp import hand_nlp
+from planner.trajopt.nlp import hand_nlp, interval_excess
 from planner.trajopt.qp import qp_solvers, solve_joint_qp
 from planner.trajopt.transcription import Layout, Solution, bounds, quintic_guess, resample_guess
 
 __all__ = ["min_jerk", "solve"]
 
 _COSTS = ("hand", "joint")
+_INTERVAL_TOL = 1e-9  # rad: an overshoot of the cubic between knots beyond this is re-solved
 
 
 def _limit(value, n: int, name: str):
@@ -150,7 +151,17 @@ def solve(
         x, mult, record = nlp.solve(
             lb, ub, p, x0, multipliers=_seed_multipliers(seed, layout, nlp, cost, kind)
         )
+        info["interval_limits"] = "knots"
+        if interval_excess(layout, x, arm.lower, arm.upper) > _INTERVAL_TOL:
+            # the cubic leaves a limit between two knots: re-solve with every interval's
+            # Bézier points bounded too (nlp.HandNLP), from this solution
+            nlp, extra = hand_nlp(arm, layout, cost, kind, hull=True)
+            build += extra
+            x, mult, record = nlp.solve(lb, ub, p, x)
+            info["interval_limits"] = "bezier"
         f_opt, _ = nlp.evaluate(x, p)
+        if info["interval_limits"] == "bezier":  # the seed must satisfy the added rows too
+            seed_feasible = seed_feasible and nlp.evaluate(x0, p)[1] <= 1e-8
         if seed_feasible:
             info["seed_cost"] = f_seed / duration**5
             if f_opt > f_seed * (1 + 1e-9) + 1e-12:

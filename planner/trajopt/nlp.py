@@ -56,7 +56,7 @@ from planner._atomic import atomic_path
 from planner.errors import InfeasibleProblem, NotConverged
 from planner.trajopt.transcription import Layout
 
-__all__ = ["HandNLP", "hand_nlp"]
+__all__ = ["HandNLP", "hand_nlp", "interval_excess"]
 
 _IPOPT = {
     "print_time": False,
@@ -296,7 +296,7 @@ def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m:
 class HandNLP:
     """An IPOPT solver for one (arm, K, cost, terminal), with its (f, g) oracle."""
 
-    def __init__(self, arm, layout: Layout, cost: str, terminal: str):
+    def __init__(self, arm, layout: Layout, cost: str, terminal: str, *, hull: bool = False):
         import casadi as ca
 
         n, K, N, h = layout.n, layout.knots, layout.intervals, layout.h
@@ -317,16 +317,17 @@ class HandNLP:
             g.append(end(Q[:, -1], p))
             lbg.append(np.zeros(end.size1_out(0)))
             ubg.append(np.zeros(3) if terminal == "position" else np.r_[np.zeros(6), np.inf])
-        # joint limits inside every interval, not only at the knots: the cubic
-        # q_k + h q'_k σ + h²/2 q''_k σ² + h³/6 u_k σ³ (σ ∈ [0, 1]) lies in the convex hull of
-        # its Bézier points q_k, P1, P2, q_{k+1}, so P1 = q_k + h q'_k / 3 and
-        # P2 = q_k + 2h q'_k / 3 + h² q''_k / 6 within the limits make it hold everywhere
-        # (linear rows; sufficient, and tight where the motion touches a limit at rest).
-        Q0, V0, A0 = Q[:, :-1], V[:, :-1], A[:, :-1]
-        for P in (Q0 + h / 3 * V0, Q0 + 2 * h / 3 * V0 + h**2 / 6 * A0):
-            g.append(P)
-            lbg.append(np.tile(arm.lower, N))
-            ubg.append(np.tile(arm.upper, N))
+        if hull:
+            # joint limits inside every interval, not only at the knots: the cubic
+            # q_k + h q'_k σ + h²/2 q''_k σ² + h³/6 u_k σ³ (σ ∈ [0, 1]) lies in the convex hull
+            # of its Bézier points q_k, P1, P2, q_{k+1}, so P1 = q_k + h q'_k / 3 and
+            # P2 = q_k + 2h q'_k / 3 + h² q''_k / 6 within the limits make it hold everywhere
+            # (linear rows; sufficient, and tight where the motion touches a limit at rest).
+            Q0, V0, A0 = Q[:, :-1], V[:, :-1], A[:, :-1]
+            for P in (Q0 + h / 3 * V0, Q0 + 2 * h / 3 * V0 + h**2 / 6 * A0):
+                g.append(P)
+                lbg.append(np.tile(arm.lower, N))
+                ubg.append(np.tile(arm.upper, N))
         f = h * ca.sumsqr(U)
         x = ca.veccat(Q, V, A, U)
         G = ca.veccat(*g)
@@ -426,13 +427,24 @@ _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _COMPILED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # arm → externals or None
 
 
-def hand_nlp(arm, layout: Layout, cost: str, terminal: str) -> tuple[HandNLP, float]:
-    """The cached solver for (arm, K, cost, terminal), and the time [s] spent building it
-    now (0 when cached)."""
+def hand_nlp(arm, layout: Layout, cost: str, terminal: str, *, hull: bool = False) -> tuple[HandNLP, float]:
+    """The cached solver for (arm, K, cost, terminal, hull), and the time [s] spent building
+    it now (0 when cached). ``hull`` adds the interval Bézier-point limit rows."""
     per_arm = _CACHE.setdefault(arm, {})
-    key = (layout.knots, cost, terminal)
+    key = (layout.knots, cost, terminal, hull)
     if key in per_arm:
         return per_arm[key], 0.0
     start = time.perf_counter()
-    per_arm[key] = HandNLP(arm, layout, cost, terminal)
+    per_arm[key] = HandNLP(arm, layout, cost, terminal, hull=hull)
     return per_arm[key], time.perf_counter() - start
+
+
+def interval_excess(layout: Layout, x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """Largest excess [rad] of the piecewise cubic over the joint limits between the knots,
+    sampled at 16 points per interval (0 when it stays within them)."""
+    n, h = layout.n, layout.h
+    Q, V, A = (x[layout.block(b)].reshape(-1, n)[:-1] for b in ("q", "dq", "ddq"))
+    U = x[layout.block("u")].reshape(-1, n)
+    tau = (np.arange(1, 16) / 16 * h)[:, None, None]
+    q = Q + tau * V + tau**2 / 2 * A + tau**3 / 6 * U
+    return float(max(np.max(q - upper), np.max(lower - q), 0.0))
