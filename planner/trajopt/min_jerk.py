@@ -225,7 +225,10 @@ def min_jerk(
         ∫‖x⃛‖² dt + w ∫‖q⃛‖² dt (hand), or ∫‖q⃛‖² dt (joint).
     v_max, a_max, j_max : float or array (n,), optional
         Bounds on |q̇| [rad/s] and |q̈| [rad/s²] (at the knots; q̈ is piecewise linear, so
-        everywhere) and |q⃛| [rad/s³]. Joint position limits always hold at the knots.
+        everywhere) and |q⃛| [rad/s³]. Joint position limits hold everywhere: at the
+        knots, and between them through the Bézier points of each interval (always in the
+        QP; IPOPT adds those rows and re-solves when its knot-only optimum overshoots,
+        ``info["interval_limits"]`` = "bezier").
     seed : Trajectory, optional
         Initial guess, its time axis stretched onto [0, T] and resampled on the knots
         (e.g. a VITE rollout). Without one: the joint quintic to q_goal, or to the

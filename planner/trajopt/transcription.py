@@ -17,8 +17,9 @@ constraint and cost below is exact for it, not an approximation of a continuous 
 Bounds on q̇, q̈, q⃛ become bounds on q' ≤ v_max T, q'' ≤ a_max T², u ≤ j_max T³, so the
 problem's matrices depend on K only; T, q0 and the goal enter through bounds and
 parameters. Acceleration (piecewise linear) and jerk (piecewise constant) bounds at
-the knots hold everywhere; position bounds hold everywhere too (the optimizers also bound the
-Bézier points of every interval's cubic), velocity bounds are imposed at the knots.
+the knots hold everywhere; position bounds hold everywhere too (the QP bounds the Bézier points of
+every interval's cubic, IPOPT does when its knot-only optimum overshoots), velocity bounds
+are imposed at the knots.
 
 Variables are stacked knot-major: x = [vec(Q), vec(Q'), vec(Q''), vec(U)] with
 Q (n, K) column k = q_k (CasADi column-major ``veccat``), U (n, K − 1).
