@@ -195,6 +195,13 @@ class _Table:
             )
 
 
+def _gains(table: _Table) -> dict:
+    """The VITE gains given in ``table``: α, β, γ (positive), w_x, w_θ (≥ 0)."""
+    gains = {key: table.number(key, positive=True) for key in ("alpha", "beta", "gamma")}
+    gains.update({key: table.number(key, minimum=0.0) for key in ("w_x", "w_theta")})
+    return {key: value for key, value in gains.items() if value is not None}
+
+
 def _show(value) -> str:
     if isinstance(value, str):
         return repr(value)
@@ -429,14 +436,7 @@ def _controllers(root: _Table, arm) -> list[Controller]:
             solver = t.string("solver")
             if solver is not None:
                 opts["solver"] = solver
-            for key in ("alpha", "beta", "gamma"):
-                v = t.number(key, positive=True)
-                if v is not None:
-                    opts[key] = v
-            for key in ("w_x", "w_theta"):
-                v = t.number(key, minimum=0.0)
-                if v is not None:
-                    opts[key] = v
+            opts.update(_gains(t))
             t.done(allowed_vite)
             out.append(Controller(name=name, kind=kind, mode=mode, options=opts))
         elif kind == "follow":
@@ -578,15 +578,7 @@ def load(path) -> Problem:
     vite = root.table("vite") or _Table({}, path, "vite")
     steps = vite.integer("steps", 600, minimum=2)
     dt = vite.number("dt", 0.01, positive=True)
-    shared = {}
-    for key in ("alpha", "beta", "gamma"):
-        v = vite.number(key, positive=True)
-        if v is not None:
-            shared[key] = v
-    for key in ("w_x", "w_theta"):
-        v = vite.number(key, minimum=0.0)
-        if v is not None:
-            shared[key] = v
+    shared = _gains(vite)
     proj = vite.string("projection", None, choices=("closed-form", "qp"))
     if proj is not None:
         shared["projection"] = proj
