@@ -48,85 +48,9 @@ def wrist_center(T: np.ndarray, l_h: float) -> np.ndarray:
     return T[..., :3, 3] - l_h * T[..., :3, 0]
 
 
-def solve_scalar(lengths, lower, upper, w, R, th1: float) -> list[list[float]]:
-    """Solutions within the limits at θ1 for one pose: a list of 0–2 lists of 7 angles.
-
-    ``lengths`` = (l_s, l_u, l_f); ``lower``/``upper`` sequences of 7 floats; ``w`` the
-    wrist (3 floats); ``R`` the hand rotation as nested 3×3 floats (rows).
-    """
-    ls, lu, lf = lengths
-    tol = LIMIT_TOL
-    if th1 < lower[0] - tol or th1 > upper[0] + tol:
-        return []
-    th1 = min(max(th1, lower[0]), upper[0])
-    c1, s1 = math.cos(th1), math.sin(th1)
-    wx, wy, wz = w
-    vx, vy = wx - ls * c1, wy - ls * s1
-    d2 = vx * vx + vy * vy + wz * wz
-    c4 = (d2 - lu * lu - lf * lf) / (2.0 * lu * lf)
-    a_ = c1 * wx + s1 * wy - ls
-    b_ = -wz
-    rr = math.hypot(a_, b_)
-    k = (d2 + lu * lu - lf * lf) / (2.0 * lu)
-    if rr == 0.0 or abs(k) > rr * (1.0 + _EPS) or c4 > 1.0 + _EPS:
-        return []
-    c4 = max(-1.0, min(1.0, c4))
-    th4 = math.acos(c4)
-    if th4 > upper[3] + tol:
-        return []
-    s4 = math.sqrt(max(0.0, 1.0 - c4 * c4))
-    gamma = math.atan2(b_, a_)
-    delta = math.acos(max(-1.0, min(1.0, k / rr)))
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
-    out = []
-    for th2 in (gamma + delta, gamma - delta):
-        th2 = _wrap(th2, lower[1])
-        if th2 > upper[1] + tol:
-            continue
-        c2, s2 = math.cos(th2), math.sin(th2)
-        # upper arm u = z2, elbow E = S + l_u u, forearm direction f = (w − E) / l_f
-        ux, uy, uz = c1 * c2, s1 * c2, -s2
-        fx, fy, fz = (vx - lu * ux) / lf, (vy - lu * uy) / lf, (wz - lu * uz) / lf
-        x2x, x2y, x2z = s2 * c1, s2 * s1, c2
-        th3 = _wrap(math.atan2(fx * x2x + fy * x2y + fz * x2z, -(fx * s1 - fy * c1)), lower[2])
-        if th3 > upper[2] + tol:
-            continue
-        c3, s3 = math.cos(th3), math.sin(th3)
-        # frame 3 axes X3 = −s3 x2 + c3 y2, Y3 = z2, Z3 = c3 x2 + s3 y2 (y2 = (s1, −c1, 0))
-        X3x, X3y, X3z = -s3 * x2x + c3 * s1, -s3 * x2y - c3 * c1, -s3 * x2z
-        Z3x, Z3y, Z3z = c3 * x2x + s3 * s1, c3 * x2y - s3 * c1, c3 * x2z
-        # frame 4 axes X4 = c4 X3 + s4 u, Y4 = −Z3, Z4 = −s4 X3 + c4 u
-        X4x, X4y, X4z = c4 * X3x + s4 * ux, c4 * X3y + s4 * uy, c4 * X3z + s4 * uz
-        Z4x, Z4y, Z4z = -s4 * X3x + c4 * ux, -s4 * X3y + c4 * uy, -s4 * X3z + c4 * uz
-        # M = R04ᵀ R: row i = axis i of frame 4 · the columns of R
-        nx = X4x * r00 + X4y * r10 + X4z * r20
-        ox = X4x * r01 + X4y * r11 + X4z * r21
-        ax = X4x * r02 + X4y * r12 + X4z * r22
-        ny = -(Z3x * r00 + Z3y * r10 + Z3z * r20)
-        oy = -(Z3x * r01 + Z3y * r11 + Z3z * r21)
-        ay = -(Z3x * r02 + Z3y * r12 + Z3z * r22)
-        oz = Z4x * r01 + Z4y * r11 + Z4z * r21
-        th5 = math.atan2(-oy, -ox)
-        c5, s5 = math.cos(th5), math.sin(th5)
-        th5 = _wrap(th5, lower[4])
-        if th5 > upper[4] + tol:
-            continue
-        th6 = math.atan2(-oz, -c5 * ox - s5 * oy)
-        if th6 < lower[5] - tol or th6 > upper[5] + tol:
-            continue
-        th7 = math.atan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay)
-        if th7 < lower[6] - tol or th7 > upper[6] + tol:
-            continue
-        q = [th1, th2, th3, th4, th5, th6, th7]
-        out.append([min(max(v, lo), hi) for v, lo, hi in zip(q, lower, upper, strict=True)])
-    return out
-
-
-def branch_scalar(lengths, lower, w, R, th1: float, s: int) -> list[float] | None:
-    """Branch s (0: σ = +1, 1: σ = −1) at θ1, limits not applied: 7 angles, or None where
-    the branch does not exist. θ2, θ3, θ5 are wrapped as in :func:`solve_scalar` (same
-    arguments), so the values are continuous in θ1 wherever they are within the limits.
-    """
+def _elbow(lengths, w, th1: float):
+    """Shoulder and elbow at θ1: (c1, s1, v_x, v_y, c4, s4, θ4, γ, δ) with θ2 = γ ± δ, or
+    None where no elbow closes the chain (ERRATA, θ1 route)."""
     ls, lu, lf = lengths
     c1, s1 = math.cos(th1), math.sin(th1)
     wx, wy, wz = w
@@ -140,18 +64,27 @@ def branch_scalar(lengths, lower, w, R, th1: float, s: int) -> list[float] | Non
     if rr == 0.0 or abs(k) > rr * (1.0 + _EPS) or c4 > 1.0 + _EPS:
         return None
     c4 = max(-1.0, min(1.0, c4))
-    th4 = math.acos(c4)
     s4 = math.sqrt(max(0.0, 1.0 - c4 * c4))
-    gamma = math.atan2(b_, a_)
     delta = math.acos(max(-1.0, min(1.0, k / rr)))
+    return c1, s1, vx, vy, c4, s4, math.acos(c4), math.atan2(b_, a_), delta
+
+
+def _forearm_and_wrist(lengths, w, R, elbow, th2: float, lower, upper):
+    """θ3, θ5, θ6, θ7 for θ2 (already wrapped), each wrapped into its range; with ``upper``
+    a sequence of limits, None as soon as one of them is exceeded (``upper=None``: no test)."""
+    _, lu, lf = lengths
+    c1, s1, vx, vy, c4, s4 = elbow[:6]
+    wz = w[2]
+    tol = LIMIT_TOL
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
-    th2 = _wrap(gamma + delta if s == 0 else gamma - delta, lower[1])
     c2, s2 = math.cos(th2), math.sin(th2)
     # upper arm u = z2, elbow E = S + l_u u, forearm direction f = (w − E) / l_f
     ux, uy, uz = c1 * c2, s1 * c2, -s2
     fx, fy, fz = (vx - lu * ux) / lf, (vy - lu * uy) / lf, (wz - lu * uz) / lf
     x2x, x2y, x2z = s2 * c1, s2 * s1, c2
     th3 = _wrap(math.atan2(fx * x2x + fy * x2y + fz * x2z, -(fx * s1 - fy * c1)), lower[2])
+    if upper is not None and th3 > upper[2] + tol:
+        return None
     c3, s3 = math.cos(th3), math.sin(th3)
     # frame 3 axes X3 = −s3 x2 + c3 y2, Y3 = z2, Z3 = c3 x2 + s3 y2 (y2 = (s1, −c1, 0))
     X3x, X3y, X3z = -s3 * x2x + c3 * s1, -s3 * x2y - c3 * c1, -s3 * x2z
@@ -170,8 +103,56 @@ def branch_scalar(lengths, lower, w, R, th1: float, s: int) -> list[float] | Non
     th5 = math.atan2(-oy, -ox)
     c5, s5 = math.cos(th5), math.sin(th5)
     th5 = _wrap(th5, lower[4])
+    if upper is not None and th5 > upper[4] + tol:
+        return None
     th6 = math.atan2(-oz, -c5 * ox - s5 * oy)
+    if upper is not None and (th6 < lower[5] - tol or th6 > upper[5] + tol):
+        return None
     th7 = math.atan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay)
+    if upper is not None and (th7 < lower[6] - tol or th7 > upper[6] + tol):
+        return None
+    return th3, th5, th6, th7
+
+
+def solve_scalar(lengths, lower, upper, w, R, th1: float) -> list[list[float]]:
+    """Solutions within the limits at θ1 for one pose: a list of 0–2 lists of 7 angles.
+
+    ``lengths`` = (l_s, l_u, l_f); ``lower``/``upper`` sequences of 7 floats; ``w`` the
+    wrist (3 floats); ``R`` the hand rotation as nested 3×3 floats (rows).
+    """
+    tol = LIMIT_TOL
+    if th1 < lower[0] - tol or th1 > upper[0] + tol:
+        return []
+    th1 = min(max(th1, lower[0]), upper[0])
+    elbow = _elbow(lengths, w, th1)
+    if elbow is None or elbow[6] > upper[3] + tol:
+        return []
+    th4, gamma, delta = elbow[6:]
+    out = []
+    for th2 in (gamma + delta, gamma - delta):
+        th2 = _wrap(th2, lower[1])
+        if th2 > upper[1] + tol:
+            continue
+        rest = _forearm_and_wrist(lengths, w, R, elbow, th2, lower, upper)
+        if rest is None:
+            continue
+        th3, th5, th6, th7 = rest
+        q = [th1, th2, th3, th4, th5, th6, th7]
+        out.append([min(max(v, lo), hi) for v, lo, hi in zip(q, lower, upper, strict=True)])
+    return out
+
+
+def branch_scalar(lengths, lower, w, R, th1: float, s: int) -> list[float] | None:
+    """Branch s (0: σ = +1, 1: σ = −1) at θ1, limits not applied: 7 angles, or None where
+    the branch does not exist. θ2, θ3, θ5 are wrapped as in :func:`solve_scalar` (same
+    arguments), so the values are continuous in θ1 wherever they are within the limits.
+    """
+    elbow = _elbow(lengths, w, th1)
+    if elbow is None:
+        return None
+    th4, gamma, delta = elbow[6:]
+    th2 = _wrap(gamma + delta if s == 0 else gamma - delta, lower[1])
+    th3, th5, th6, th7 = _forearm_and_wrist(lengths, w, R, elbow, th2, lower, None)
     return [th1, th2, th3, th4, th5, th6, th7]
 
 
