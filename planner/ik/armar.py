@@ -21,7 +21,8 @@ from planner.ik.closed_form import LIMIT_TOL, branch_scalar, solve_arrays, solve
 from planner.ik.elbow_height import elbow_height_intervals, solve_elbow_height
 from planner.ik.follow import HUMANLIKE_WEIGHTS, follow
 from planner.ik.humanlike import HumanlikePosture, posture_from_wrist
-from planner.ik.intervals import Scan, scan_theta1
+from planner.ik.intervals import N_SCAN, Scan, scan_theta1
+from planner.ik.native import search_for
 
 __all__ = ["ArmarIK"]
 
@@ -41,6 +42,11 @@ class ArmarIK:
     arm : Arm
         An ARMAR arm (any link lengths). Other arms raise :class:`InvalidInput` (use
         :func:`planner.ik.solve_numeric` for them).
+    compiled : bool
+        Run the θ1 scan and the nearest search compiled to C (:mod:`planner.ik.native`;
+        built once per machine by the system compiler, ~1 s) when a compiler is available
+        and ``PLANNER_COMPILE`` is not 0; ``False`` keeps the Python implementation (same
+        results to ~1e-12 rad, 5–10× slower). ``self.compiled`` says which one runs.
 
     Notes
     -----
@@ -49,7 +55,7 @@ class ArmarIK:
     more than a half-turn), and every returned configuration is within the limits.
     """
 
-    def __init__(self, arm):
+    def __init__(self, arm, *, compiled: bool = True):
         dh = getattr(arm, "dh", None)
         lengths = getattr(dh, "lengths", None) or {}
         if getattr(arm, "name", None) != "armar7" or not {"l_s", "l_u", "l_f", "l_h"} <= set(lengths):
@@ -64,6 +70,8 @@ class ArmarIK:
         self.upper = np.array(arm.upper, dtype=float)
         self._lower_list = self.lower.tolist()
         self._upper_list = self.upper.tolist()
+        self._native = search_for(self.l_h, self.lengths, self.lower, self.upper) if compiled else None
+        self.compiled = self._native is not None
 
     def __repr__(self) -> str:
         return f"ArmarIK(l_s={self.l_s}, l_u={self.l_u}, l_f={self.l_f}, l_h={self.l_h})"
@@ -153,6 +161,8 @@ class ArmarIK:
         """The θ1 grid of both branches and the refined per-branch intervals (see intervals);
         ``window`` = (lo, hi) scans θ1 ∈ [lo, hi] only."""
         T = self._pose(T)
+        if self._native is not None:
+            return Scan(*self._native.scan(T, window, n_scan=N_SCAN))
         return scan_theta1(self.lengths, self.lower, self.upper, self._wrist(T), T[:3, :3], window=window)
 
     def intervals(self, T, *, branch: int | None = None) -> list[tuple[float, float]]:
@@ -213,6 +223,11 @@ class ArmarIK:
         wts = np.ones(7) if weights is None else as_vector(weights, 7, "weights")
         if np.any(wts < 0) or not np.any(wts > 0):
             raise InvalidInput("weights must be ≥ 0 with at least one > 0")
+        if self._native is not None:
+            found = self._native.nearest(T, q_ref, wts, n_scan=N_SCAN)
+            if found is None:
+                raise Unreachable(self.why_unreachable(T))
+            return found[0]
         # q_ref itself solves T within the limits: it is the nearest (distance 0)
         at_ref = self.solve(T, q_ref[0])
         for sol in at_ref:

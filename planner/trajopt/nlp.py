@@ -41,18 +41,16 @@ the duration and the limits.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import re
 import shutil
-import subprocess
 import tempfile
 import time
 import weakref
 
 import numpy as np
 
-from planner._atomic import atomic_path
+from planner._native import compile_enabled, compile_library
 from planner.errors import InfeasibleProblem, NotConverged
 from planner.trajopt.transcription import Layout
 
@@ -183,14 +181,6 @@ def _mapped(fn, N: int):
     return fn.map(f"{fn.name()}_map", "serial", N, [1], [])
 
 
-def _cache_dir() -> str:
-    """Folder of the compiled interval functions: $PLANNER_CACHE_DIR, else
-    $XDG_CACHE_HOME/planner, else ~/.cache/planner."""
-    if os.environ.get("PLANNER_CACHE_DIR"):
-        return os.environ["PLANNER_CACHE_DIR"]
-    return os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "planner")
-
-
 def _compiled(functions, name: str, *, differentiated=()):
     """The SX ``functions`` as CasADi externals of one shared library compiled by the system
     C compiler (``cc -O1``), those also in ``differentiated`` with their Jacobian
@@ -201,9 +191,6 @@ def _compiled(functions, name: str, *, differentiated=()):
     compilation fails."""
     import casadi as ca
 
-    compiler = shutil.which("cc") or shutil.which("gcc")
-    if compiler is None:
-        return None
     folder = tempfile.mkdtemp(prefix="planner-codegen-")
     try:
         gen = ca.CodeGenerator(f"{name}.c")
@@ -211,21 +198,10 @@ def _compiled(functions, name: str, *, differentiated=()):
             gen.add(fn)
         for fn in differentiated:
             gen.add(fn.jacobian())
-        source = os.path.join(folder, f"{name}.c")
         gen.generate(folder + os.sep)
-        with open(source, "rb") as fh:
-            digest = hashlib.sha256(fh.read() + ca.__version__.encode() + _CFLAGS.encode()).hexdigest()[:20]
-        library = os.path.join(_cache_dir(), f"{name}-{digest}.so")
-        if not os.path.exists(library):
-            with atomic_path(library, suffix=".so") as tmp:
-                subprocess.run(
-                    [compiler, *_CFLAGS.split(), source, "-o", tmp, "-lm"],
-                    check=True,
-                    capture_output=True,
-                    timeout=600,
-                )
-        return [ca.external(fn.name(), library) for fn in functions]
-    except (OSError, subprocess.SubprocessError, RuntimeError):
+        library = compile_library(os.path.join(folder, f"{name}.c"), name, flags=_CFLAGS, salt=ca.__version__)
+        return None if library is None else [ca.external(fn.name(), library) for fn in functions]
+    except RuntimeError:
         return None
     finally:
         shutil.rmtree(folder, ignore_errors=True)
@@ -339,7 +315,7 @@ class HandNLP:
             self.hand_cost = ca.Function("hand_cost", [x], [J_hand])
             tag = re.sub(r"[^A-Za-z0-9]+", "_", f"hand_jerk_{arm.name}_{arm.n}")
             compiled = None
-            if os.environ.get("PLANNER_COMPILE", "1") != "0":
+            if compile_enabled():
                 if arm not in _COMPILED:
                     _COMPILED[arm] = _compiled(
                         [interval_cost, interval_hess], tag, differentiated=[interval_cost]

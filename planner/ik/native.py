@@ -1,0 +1,131 @@
+"""The θ1 search of :class:`planner.ik.ArmarIK` compiled to C (``theta1_search.c``).
+
+The scan of both branches over the θ1 grid, the hidden-window search, the refinement of
+the interval ends (:mod:`planner.ik.intervals`) and the 1-D minimizations of
+:meth:`ArmarIK.nearest` are the same algorithm in C, built at first use by the system
+compiler and cached (:mod:`planner._native`), and called through ctypes: ~0.3 µs per θ1
+value instead of ~1 µs vectorized NumPy (plus ~150 µs of fixed cost per NumPy pass) or
+~3 µs of scalar Python. Without a compiler, or with ``PLANNER_COMPILE=0``,
+:func:`search_for` returns None and ArmarIK keeps the Python implementation, which
+computes the same intervals and solutions (the tests hold the two together).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+
+import numpy as np
+
+from planner._native import compile_enabled, compile_library
+
+__all__ = ["CompiledSearch", "search_for"]
+
+_SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "theta1_search.c")
+_FLAGS = "-O2 -fno-math-errno -fPIC -shared"
+_LIBRARY: list = []  # [] before the first attempt, then [CDLL or None]
+
+
+def _library():
+    if not _LIBRARY:
+        path = compile_library(_SOURCE, "theta1_search", flags=_FLAGS)
+        lib = None
+        if path is not None:
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                lib = None
+        if lib is not None:
+            ptr, i32 = ctypes.c_void_p, ctypes.c_int
+            lib.armar_nearest.argtypes = [ptr, ptr, ptr, ptr, i32, ptr, ptr]
+            lib.armar_nearest.restype = i32
+            lib.armar_scan.argtypes = [ptr, ptr, ptr, i32, i32, ptr, ptr, ptr, ptr, i32, ptr, ptr]
+            lib.armar_scan.restype = i32
+        _LIBRARY.append(lib)
+    return _LIBRARY[0]
+
+
+class CompiledSearch:
+    """The compiled θ1 search for one ARMAR arm.
+
+    Parameters
+    ----------
+    lib : ctypes.CDLL
+    l_h : float
+        Hand length [m] (the wrist is w = p − l_h n).
+    lengths : (l_s, l_u, l_f) [m]
+    lower, upper : (7,) joint limits [rad]
+    """
+
+    def __init__(self, lib, l_h: float, lengths, lower, upper):
+        self._lib = lib
+        self._arm = np.ascontiguousarray(np.concatenate([[l_h], lengths, lower, upper]), dtype=float)
+        self._arm_ptr = self._arm.ctypes.data
+
+    def nearest(self, T: np.ndarray, q_ref: np.ndarray, weights: np.ndarray, *, n_scan: int):
+        """argmin Σ_j w_j (q_j − q_ref,j)² over the solutions of T (4, 4) within the limits.
+
+        Returns (q (7,), θ1 [rad]) or None when T has no solution within the limits.
+        """
+        T = np.ascontiguousarray(T, dtype=float)
+        q_ref = np.ascontiguousarray(q_ref, dtype=float)
+        weights = np.ascontiguousarray(weights, dtype=float)
+        q = np.empty(7)
+        info = np.empty(3)
+        status = self._lib.armar_nearest(
+            T.ctypes.data,
+            self._arm_ptr,
+            q_ref.ctypes.data,
+            weights.ctypes.data,
+            n_scan,
+            q.ctypes.data,
+            info.ctypes.data,
+        )
+        if status < 0:
+            raise MemoryError("the compiled θ1 search ran out of memory")
+        return None if status == 1 else (q, float(info[1]))
+
+    def scan(self, T: np.ndarray, window, *, n_scan: int):
+        """The grid θ (M,), q (M, 2, 7) clipped (NaN where a branch does not exist), ok (M, 2),
+        and the refined intervals of both branches ([(lo, hi), ...], [...]) [rad]."""
+        T = np.ascontiguousarray(T, dtype=float)
+        win = None if window is None else np.array([float(window[0]), float(window[1])])
+        cap, cap_iv = 2 * n_scan + 64, 64
+        m = ctypes.c_int()
+        n_iv = np.zeros(2, dtype=np.intc)
+        while True:
+            theta = np.empty(cap)
+            q = np.empty((cap, 2, 7))
+            ok = np.empty((cap, 2), dtype=np.uint8)
+            iv = np.empty((2, cap_iv, 2))
+            status = self._lib.armar_scan(
+                T.ctypes.data,
+                self._arm_ptr,
+                None if win is None else win.ctypes.data,
+                n_scan,
+                cap,
+                theta.ctypes.data,
+                q.ctypes.data,
+                ok.ctypes.data,
+                ctypes.byref(m),
+                cap_iv,
+                iv.ctypes.data,
+                n_iv.ctypes.data,
+            )
+            if status == -1:
+                raise MemoryError("the compiled θ1 search ran out of memory")
+            if status == 0:
+                break
+            cap, cap_iv = max(cap, m.value), max(cap_iv, int(n_iv.max()))
+        M = m.value
+        branches = tuple([(float(a), float(b)) for a, b in iv[s, : n_iv[s]]] for s in (0, 1))
+        return theta[:M].copy(), q[:M].copy(), ok[:M].astype(bool), branches
+
+
+def search_for(l_h: float, lengths, lower, upper) -> CompiledSearch | None:
+    """The compiled search for these lengths and limits, or None (no compiler, the build
+    failed, or PLANNER_COMPILE=0)."""
+    if not compile_enabled():
+        return None
+    lib = _library()
+    return None if lib is None else CompiledSearch(lib, l_h, lengths, lower, upper)

@@ -1,0 +1,986 @@
+/*
+ * The θ1 scan, interval refinement and nearest-solution search of the ARMAR closed-form IK,
+ * in C: the same algorithm, constants and equations as planner/ik/closed_form.py
+ * (solve_scalar, branch_scalar, scanned_margin), planner/ik/intervals.py (scan_theta1 and
+ * its helpers) and planner/ik/armar.py (ArmarIK.nearest, _nearest_in, _newton_min), which
+ * document the mathematics; the Python code is the reference and the fallback. Compiled
+ * at first use by planner/ik/native.py and called through ctypes.
+ *
+ * Inputs shared by every entry point:
+ *   T      (16)  hand pose, row-major 4×4 (validated by the caller)
+ *   arm    (18)  l_h, l_s, l_u, l_f [m], lower (7), upper (7) [rad]
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define LIMIT_TOL 1e-10
+#define EPS 1e-14
+#define SECTIONS 33
+#define BRACKET_TOL 1e-13
+#define END_SLACK 1e-13
+#define MAX_ITER 200
+#define MAX_ROUNDS 16
+#define FD_STEP 1e-7
+#define NEWTON_ITERS 30
+#define SAME_TOL 1e-9
+#define PROBE_LEVELS 7
+
+static const double TWO_PI = 2.0 * 3.141592653589793;
+static const double PI = 3.141592653589793;
+static const int SCANNED[4] = {2, 4, 5, 6};
+
+typedef struct {
+    double ls, lu, lf;
+    double lo[7], hi[7];
+    double w[3];
+    double R[3][3];
+} Pose;
+
+typedef struct {
+    double c1, s1, vx, vy, c4, s4, th4, gamma, delta;
+    double cg, sg, cd, sd; /* cos and sin of γ and δ (θ2 = γ ± δ) */
+} Elbow;
+
+/* Python's float x % m (result with the sign of m) */
+static double pymod(double x, double m) {
+    if (x >= 0.0 && x < m) return x; /* |x| < m: fmod(x, m) = x exactly (m > 0 here) */
+    if (x < 0.0 && x >= -m) return x + m;
+    double r = fmod(x, m);
+    if (r != 0.0) {
+        if ((m < 0.0) != (r < 0.0)) r += m;
+    } else {
+        r = copysign(0.0, m);
+    }
+    return r;
+}
+
+static double wrap(double x, double lo) { return lo - LIMIT_TOL + pymod(x - lo + LIMIT_TOL, TWO_PI); }
+
+/* min, max and clamp of numbers that are not NaN (fmin/fmax are library calls at -O2) */
+static inline double dmin(double a, double b) { return a < b ? a : b; }
+static inline double dmax(double a, double b) { return a > b ? a : b; }
+static inline double clamp(double x, double lo, double hi) { return x < lo ? lo : x > hi ? hi : x; }
+
+static void make_pose(const double *T, const double *arm, Pose *P) {
+    double lh = arm[0];
+    P->ls = arm[1];
+    P->lu = arm[2];
+    P->lf = arm[3];
+    for (int j = 0; j < 7; j++) {
+        P->lo[j] = arm[4 + j];
+        P->hi[j] = arm[11 + j];
+    }
+    for (int i = 0; i < 3; i++) {
+        P->w[i] = T[4 * i + 3] - lh * T[4 * i];
+        for (int j = 0; j < 3; j++) P->R[i][j] = T[4 * i + j];
+    }
+}
+
+/* closed_form._elbow: 0 where no elbow closes the chain at θ1 */
+static int elbow(const Pose *P, double th1, Elbow *e) {
+    double ls = P->ls, lu = P->lu, lf = P->lf;
+    double c1 = cos(th1), s1 = sin(th1);
+    double wx = P->w[0], wy = P->w[1], wz = P->w[2];
+    double vx = wx - ls * c1, vy = wy - ls * s1;
+    double d2 = vx * vx + vy * vy + wz * wz;
+    double c4 = (d2 - lu * lu - lf * lf) / (2.0 * lu * lf);
+    double a = c1 * wx + s1 * wy - ls, b = -wz;
+    double rr = sqrt(a * a + b * b);
+    double k = (d2 + lu * lu - lf * lf) / (2.0 * lu);
+    if (rr == 0.0 || fabs(k) > rr * (1.0 + EPS) || c4 > 1.0 + EPS) return 0;
+    c4 = clamp(c4, -1.0, 1.0);
+    e->c1 = c1;
+    e->s1 = s1;
+    e->vx = vx;
+    e->vy = vy;
+    e->c4 = c4;
+    e->s4 = sqrt(dmax(0.0, 1.0 - c4 * c4));
+    e->th4 = acos(c4);
+    e->gamma = atan2(b, a);
+    e->cd = clamp(k / rr, -1.0, 1.0);
+    e->delta = acos(e->cd);
+    e->cg = a / rr;
+    e->sg = b / rr;
+    e->sd = sqrt(dmax(0.0, 1.0 - e->cd * e->cd));
+    return 1;
+}
+
+/* closed_form._forearm_and_wrist for branch s (θ2 = γ + σδ, σ = +1 for s = 0, −1 for s = 1):
+ * θ3, θ5, θ6, θ7 into q[2], q[4], q[5], q[6]; with check, 0 as soon as one of them exceeds
+ * its limits. cos and sin of θ2, θ3, θ5 come from the addition formulas and the atan2
+ * arguments (no trigonometric calls): equal to the Python values to ~1e-16. */
+static int forearm_and_wrist(const Pose *P, const Elbow *e, int s, int check, double *q) {
+    double lu = P->lu, lf = P->lf, wz = P->w[2];
+    double c1 = e->c1, s1 = e->s1, c4 = e->c4, s4 = e->s4;
+    const double(*R)[3] = P->R;
+    double sig = s == 0 ? 1.0 : -1.0;
+    double c2 = e->cg * e->cd - sig * e->sg * e->sd, s2 = e->sg * e->cd + sig * e->cg * e->sd;
+    double ux = c1 * c2, uy = s1 * c2, uz = -s2;
+    double fx = (e->vx - lu * ux) / lf, fy = (e->vy - lu * uy) / lf, fz = (wz - lu * uz) / lf;
+    double x2x = s2 * c1, x2y = s2 * s1, x2z = c2;
+    double y3 = fx * x2x + fy * x2y + fz * x2z, x3 = -(fx * s1 - fy * c1);
+    double th3 = wrap(atan2(y3, x3), P->lo[2]);
+    if (check && th3 > P->hi[2] + LIMIT_TOL) return 0;
+    double r3 = sqrt(x3 * x3 + y3 * y3);
+    double c3 = r3 > 0.0 ? x3 / r3 : 1.0, s3 = r3 > 0.0 ? y3 / r3 : 0.0;
+    double X3x = -s3 * x2x + c3 * s1, X3y = -s3 * x2y - c3 * c1, X3z = -s3 * x2z;
+    double Z3x = c3 * x2x + s3 * s1, Z3y = c3 * x2y - s3 * c1, Z3z = c3 * x2z;
+    double X4x = c4 * X3x + s4 * ux, X4y = c4 * X3y + s4 * uy, X4z = c4 * X3z + s4 * uz;
+    double Z4x = -s4 * X3x + c4 * ux, Z4y = -s4 * X3y + c4 * uy, Z4z = -s4 * X3z + c4 * uz;
+    double nx = X4x * R[0][0] + X4y * R[1][0] + X4z * R[2][0];
+    double ox = X4x * R[0][1] + X4y * R[1][1] + X4z * R[2][1];
+    double ax = X4x * R[0][2] + X4y * R[1][2] + X4z * R[2][2];
+    double ny = -(Z3x * R[0][0] + Z3y * R[1][0] + Z3z * R[2][0]);
+    double oy = -(Z3x * R[0][1] + Z3y * R[1][1] + Z3z * R[2][1]);
+    double ay = -(Z3x * R[0][2] + Z3y * R[1][2] + Z3z * R[2][2]);
+    double oz = Z4x * R[0][1] + Z4y * R[1][1] + Z4z * R[2][1];
+    double r5 = sqrt(ox * ox + oy * oy);
+    double c5 = r5 > 0.0 ? -ox / r5 : 1.0, s5 = r5 > 0.0 ? -oy / r5 : 0.0;
+    double th5 = wrap(atan2(-oy, -ox), P->lo[4]);
+    if (check && th5 > P->hi[4] + LIMIT_TOL) return 0;
+    double th6 = atan2(-oz, -c5 * ox - s5 * oy);
+    if (check && (th6 < P->lo[5] - LIMIT_TOL || th6 > P->hi[5] + LIMIT_TOL)) return 0;
+    double th7 = atan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay);
+    if (check && (th7 < P->lo[6] - LIMIT_TOL || th7 > P->hi[6] + LIMIT_TOL)) return 0;
+    q[2] = th3;
+    q[4] = th5;
+    q[5] = th6;
+    q[6] = th7;
+    return 1;
+}
+
+/* closed_form.solve_scalar: the (0–2) solutions within the limits at θ1, clipped; count */
+static int solve_at(const Pose *P, double th1, double (*sols)[7]) {
+    if (th1 < P->lo[0] - LIMIT_TOL || th1 > P->hi[0] + LIMIT_TOL) return 0;
+    th1 = clamp(th1, P->lo[0], P->hi[0]);
+    Elbow e;
+    if (!elbow(P, th1, &e) || e.th4 > P->hi[3] + LIMIT_TOL) return 0;
+    int n = 0;
+    for (int s = 0; s < 2; s++) {
+        double th2 = wrap(s == 0 ? e.gamma + e.delta : e.gamma - e.delta, P->lo[1]);
+        if (th2 > P->hi[1] + LIMIT_TOL) continue;
+        double *q = sols[n];
+        if (!forearm_and_wrist(P, &e, s, 1, q)) continue;
+        q[0] = th1;
+        q[1] = th2;
+        q[3] = e.th4;
+        for (int j = 0; j < 7; j++) q[j] = clamp(q[j], P->lo[j], P->hi[j]);
+        n++;
+    }
+    return n;
+}
+
+/* closed_form.branch_scalar: branch s at θ1, limits not applied; 0 where it does not exist */
+static int branch(const Pose *P, double th1, int s, double *q) {
+    Elbow e;
+    if (!elbow(P, th1, &e)) return 0;
+    double th2 = wrap(s == 0 ? e.gamma + e.delta : e.gamma - e.delta, P->lo[1]);
+    forearm_and_wrist(P, &e, s, 0, q);
+    q[0] = th1;
+    q[1] = th2;
+    q[3] = e.th4;
+    return 1;
+}
+
+/* signed circular distance of joint j's angle x to its range: > 0 inside, < 0 outside */
+static double joint_margin(const Pose *P, int j, double x) {
+    double lo = P->lo[j], hi = P->hi[j];
+    x = lo + pymod(x - lo, TWO_PI);
+    return x <= hi ? dmin(x - lo, hi - x) : -dmin(x - hi, lo + TWO_PI - x);
+}
+
+/* closed_form.scanned_margin: the smallest of those of θ3, θ5, θ6, θ7 */
+static double margin_of(const Pose *P, const double *q) {
+    double m = INFINITY;
+    for (int k = 0; k < 4; k++) m = dmin(m, joint_margin(P, SCANNED[k], q[SCANNED[k]]));
+    return m;
+}
+
+static int within(const Pose *P, const double *q, const int *joints, int n) {
+    for (int k = 0; k < n; k++) {
+        int j = joints[k];
+        if (!(q[j] >= P->lo[j] - LIMIT_TOL && q[j] <= P->hi[j] + LIMIT_TOL)) return 0;
+    }
+    return 1;
+}
+
+static const int ALL[7] = {0, 1, 2, 3, 4, 5, 6};
+static const int CLOSED[3] = {0, 1, 3};
+
+/* one branch at one θ1: exists, θ1/θ2/θ4 within limits (base), all within (ok), margins of
+ * θ3, θ5, θ6, θ7 (each its own signed distance), q unclipped */
+typedef struct {
+    int exists, base, ok;
+    double mg[4];
+    double q[7];
+} Point;
+
+static void evaluate_branch(const Pose *P, const Elbow *e, double th1, int s, Point *pt) {
+    double *q = pt->q;
+    q[0] = th1;
+    q[1] = wrap(s == 0 ? e->gamma + e->delta : e->gamma - e->delta, P->lo[1]);
+    q[3] = e->th4;
+    pt->exists = 1;
+    pt->ok = 0;
+    pt->base = within(P, q, CLOSED, 3);
+    if (!pt->base) { /* the wrist is not needed where θ1, θ2 or θ4 already fail */
+        q[2] = q[4] = q[5] = q[6] = NAN;
+        return;
+    }
+    forearm_and_wrist(P, e, s, 0, q);
+    pt->ok = within(P, q, ALL, 7);
+    for (int k = 0; k < 4; k++) pt->mg[k] = joint_margin(P, SCANNED[k], q[SCANNED[k]]);
+}
+
+/* branch s at θ1 (s = 2: both, into pt[0] and pt[1]) */
+static void evaluate(const Pose *P, double th1, int s, Point *pt) {
+    Elbow e;
+    int n = s == 2 ? 2 : 1;
+    if (!elbow(P, th1, &e)) {
+        for (int k = 0; k < n; k++) pt[k].exists = pt[k].base = pt[k].ok = 0;
+        return;
+    }
+    for (int k = 0; k < n; k++) evaluate_branch(P, &e, th1, n == 2 ? k : s, &pt[k]);
+}
+
+/* ---------------------------------------------------------------- closed-form events */
+
+static int quadratic_roots(double a2, double a1, double a0, double *roots) {
+    double scale = fmax(fabs(a2), fmax(fabs(a1), fabs(a0)));
+    if (scale == 0.0) return 0;
+    if (fabs(a2) <= 1e-14 * scale) {
+        if (fabs(a1) <= 1e-14 * scale) return 0;
+        roots[0] = -a0 / a1;
+        return 1;
+    }
+    double disc = a1 * a1 - 4.0 * a2 * a0;
+    if (disc < 0.0) return 0;
+    double sq = sqrt(disc);
+    double t = -0.5 * (a1 + copysign(sq, a1));
+    roots[0] = t / a2;
+    if (t != 0.0) {
+        roots[1] = a0 / t;
+        return 2;
+    }
+    return 1;
+}
+
+static int cmp_double(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* intervals.closed_form_breakpoints: sorted unique θ1 of the reach, θ4 and θ2 events and
+ * θ1's limits (at most 2 + 2·5 values) */
+static int breakpoints(const Pose *P, double *pts) {
+    double ls = P->ls, lu = P->lu, lf = P->lf;
+    double wx = P->w[0], wy = P->w[1], wz = P->w[2];
+    double rho = hypot(wx, wy);
+    double lo1 = P->lo[0], hi1 = P->hi[0];
+    double cs[5];
+    int nc = 0;
+    if (rho > 1e-12) {
+        double k0 = rho * rho + ls * ls + wz * wz + lu * lu - lf * lf;
+        double a2 = rho * rho * (ls * ls / (lu * lu) - 1.0);
+        double a1 = ls * rho * (2.0 - k0 / (lu * lu));
+        double a0 = k0 * k0 / (4.0 * lu * lu) - ls * ls - wz * wz;
+        nc = quadratic_roots(a2, a1, a0, cs);
+        double d2max = lu * lu + lf * lf + 2.0 * lu * lf * cos(P->hi[3]);
+        cs[nc++] = (rho * rho + ls * ls + wz * wz - d2max) / (2.0 * ls * rho);
+        cs[nc++] = (k0 + 2.0 * lu * wz) / (2.0 * ls * rho);
+        cs[nc++] = (k0 - 2.0 * lu * wz) / (2.0 * ls * rho);
+    }
+    double psi = atan2(wy, wx);
+    int n = 0;
+    pts[n++] = lo1;
+    pts[n++] = hi1;
+    for (int i = 0; i < nc; i++) {
+        if (!(cs[i] >= -1.0 && cs[i] <= 1.0)) continue;
+        double a = acos(cs[i]);
+        double ths[2] = {psi + a, psi - a};
+        for (int k = 0; k < 2; k++) {
+            double th = pymod(ths[k] + PI, TWO_PI) - PI;
+            if (lo1 < th && th < hi1) pts[n++] = th;
+        }
+    }
+    qsort(pts, n, sizeof(double), cmp_double);
+    int m = 0;
+    for (int i = 0; i < n; i++)
+        if (m == 0 || pts[i] != pts[m - 1]) pts[m++] = pts[i];
+    return m;
+}
+
+/* intervals._closed_form_ok: reach, θ2 and θ4 hold at θ1 for at least one branch */
+static int closed_form_ok(const Pose *P, double th1) {
+    double ls = P->ls, lu = P->lu, lf = P->lf;
+    double wx = P->w[0], wy = P->w[1], wz = P->w[2];
+    double c1 = cos(th1), s1 = sin(th1);
+    double vx = wx - ls * c1, vy = wy - ls * s1;
+    double d2 = vx * vx + vy * vy + wz * wz;
+    double c4 = (d2 - lu * lu - lf * lf) / (2.0 * lu * lf);
+    double a = c1 * wx + s1 * wy - ls, b = -wz;
+    double rr = hypot(a, b);
+    double k = (d2 + lu * lu - lf * lf) / (2.0 * lu);
+    if (rr == 0.0 || fabs(k) > rr || c4 > 1.0 || acos(fmax(c4, -1.0)) > P->hi[3] + LIMIT_TOL) return 0;
+    double gamma = atan2(b, a), delta = acos(k / rr);
+    double lo2 = P->lo[1], hi2 = P->hi[1];
+    return lo2 + pymod(gamma + delta - lo2, TWO_PI) <= hi2 || lo2 + pymod(gamma - delta - lo2, TWO_PI) <= hi2;
+}
+
+/* ---------------------------------------------------------------- the grid */
+
+typedef struct {
+    int n, cap;
+    double *th;
+    Point *pt; /* 2 per θ1: pt[2 i + s] */
+} Grid;
+
+static int grid_reserve(Grid *g, int cap) {
+    if (cap <= g->cap) return 1;
+    double *th = realloc(g->th, (size_t)cap * sizeof(double));
+    if (!th) return 0;
+    g->th = th;
+    Point *pt = realloc(g->pt, (size_t)cap * 2 * sizeof(Point));
+    if (!pt) return 0;
+    g->pt = pt;
+    g->cap = cap;
+    return 1;
+}
+
+static void grid_free(Grid *g) {
+    free(g->th);
+    free(g->pt);
+    g->th = NULL;
+    g->pt = NULL;
+    g->n = g->cap = 0;
+}
+
+typedef struct {
+    int n, cap;
+    double *v;
+} Vec;
+
+static int vec_push(Vec *v, double x) {
+    if (v->n == v->cap) {
+        int cap = v->cap ? 2 * v->cap : 64;
+        double *p = realloc(v->v, (size_t)cap * sizeof(double));
+        if (!p) return 0;
+        v->v = p;
+        v->cap = cap;
+    }
+    v->v[v->n++] = x;
+    return 1;
+}
+
+/* intervals.scan_theta1, grid part: breakpoints, then at least 3 cells between two of them
+ * (step ≤ (θ1max − θ1min)/n_scan) where the closed-form conditions hold at their middle */
+static int build_grid(const Pose *P, const double *window, int n_scan, Grid *g) {
+    double bps[16], sel[18];
+    int nb = breakpoints(P, bps);
+    int ns = 0;
+    if (window) {
+        double lo_w = fmax(window[0], P->lo[0]), hi_w = fmin(window[1], P->hi[0]);
+        if (hi_w - lo_w < 1e-9) {
+            double mid = 0.5 * (lo_w + hi_w);
+            lo_w = fmax(mid - 1e-9, P->lo[0]);
+            hi_w = fmin(mid + 1e-9, P->hi[0]);
+        }
+        sel[ns++] = lo_w;
+        for (int i = 0; i < nb; i++)
+            if (bps[i] > lo_w && bps[i] < hi_w) sel[ns++] = bps[i];
+        sel[ns++] = hi_w;
+    } else {
+        memcpy(sel, bps, (size_t)nb * sizeof(double));
+        ns = nb;
+    }
+    double step = (P->hi[0] - P->lo[0]) / n_scan;
+    int ms[18];
+    int total = 1;
+    for (int i = 0; i + 1 < ns; i++) {
+        double a = sel[i], b = sel[i + 1];
+        int m = 2;
+        if (closed_form_ok(P, 0.5 * (a + b))) {
+            double c = ceil((b - a) / step);
+            m = c > 3.0 ? (int)c : 3;
+        }
+        ms[i] = m;
+        total += m;
+    }
+    if (!grid_reserve(g, total + 64)) return 0;
+    int n = 0;
+    g->th[n++] = sel[0];
+    for (int i = 0; i + 1 < ns; i++) {
+        double a = sel[i], b = sel[i + 1], d = (b - a) / ms[i];
+        for (int k = 1; k < ms[i]; k++) g->th[n++] = a + k * d;
+        g->th[n++] = b;
+    }
+    g->n = n;
+    for (int i = 0; i < n; i++) evaluate(P, g->th[i], 2, &g->pt[2 * i]);
+    return 1;
+}
+
+/* intervals._section_search for one bracket [a, b] of branch s: maximize v = sign × (smallest
+ * margin) by 33-point sections until a point of the opposite feasibility appears, or the
+ * samples show v cannot reach 0; the points found are pushed onto hits */
+static int section_search(const Pose *P, double a, double b, int s, double sign, Vec *hits) {
+    double pts[SECTIONS], val[SECTIONS];
+    for (int round = 0; round < MAX_ROUNDS; round++) {
+        int hit = 0;
+        for (int k = 0; k < SECTIONS; k++) {
+            double frac = (double)k / (SECTIONS - 1);
+            pts[k] = a + (b - a) * frac;
+            Point pt;
+            evaluate(P, pts[k], s, &pt);
+            if (pt.ok == (sign > 0)) {
+                hit = 1;
+                if (!vec_push(hits, pts[k])) return 0;
+            }
+            if (pt.base) {
+                double m = dmin(dmin(pt.mg[0], pt.mg[1]), dmin(pt.mg[2], pt.mg[3]));
+                val[k] = sign * m;
+            } else {
+                val[k] = -INFINITY;
+            }
+        }
+        int j = 0;
+        for (int k = 1; k < SECTIONS; k++)
+            if (val[k] > val[j]) j = k;
+        int jl = j > 0 ? j - 1 : 0, jr = j < SECTIONS - 1 ? j + 1 : SECTIONS - 1;
+        double s1 = fabs(val[j] - val[jl]), s2 = fabs(val[jr] - val[j]);
+        double change = fmax(isfinite(s1) ? s1 : 0.0, isfinite(s2) ? s2 : 0.0);
+        int interior = j > 0 && j < SECTIONS - 1;
+        if (hit || !interior || !(val[j] + 2.0 * change >= 0.0) || !(b - a > BRACKET_TOL)) break;
+        double na = pts[jl], nb = pts[jr];
+        a = na;
+        b = nb;
+    }
+    return 1;
+}
+
+/* intervals._hidden_windows: cells where feasibility may differ from both ends (see there) */
+static int hidden_windows(const Pose *P, const Grid *g, Vec *hits) {
+    int M = g->n;
+    if (M < 2) return 1;
+    /* change of each margin over each cell (−∞ where an end fails θ1, θ2 or θ4: the NaN of
+     * the Python version, which no comparison below accepts either) */
+    double(*d)[4] = malloc((size_t)(M - 1) * sizeof(*d));
+    if (!d) return 0;
+    int okay = 1;
+    for (int s = 0; s < 2 && okay; s++) {
+        for (int c = 0; c + 1 < M; c++) {
+            const Point *p0 = &g->pt[2 * c + s], *p1 = &g->pt[2 * (c + 1) + s];
+            for (int k = 0; k < 4; k++) d[c][k] = (p0->base && p1->base) ? fabs(p1->mg[k] - p0->mg[k]) : -INFINITY;
+        }
+        for (int pass = 0; pass < 2 && okay; pass++) { /* windows, then dips (the Python order) */
+            for (int c = 0; c + 1 < M; c++) {
+                const Point *p0 = &g->pt[2 * c + s], *p1 = &g->pt[2 * (c + 1) + s];
+                if (!(p0->base && p1->base)) continue;
+                int feas0 = 1, feas1 = 1;
+                for (int k = 0; k < 4; k++) {
+                    feas0 &= !(p0->mg[k] < 0.0);
+                    feas1 &= !(p1->mg[k] < 0.0);
+                }
+                if (pass == 0 ? (feas0 || feas1) : !(feas0 && feas1)) continue;
+                int cl = c > 0 ? c - 1 : 0, cr = c + 2 < M ? c + 1 : c;
+                int search = pass == 0;
+                for (int k = 0; k < 4; k++) {
+                    /* S: the largest change of margin k over the cell and its two neighbours */
+                    double S = dmax(dmax(d[cl][k], d[c][k]), d[cr][k]);
+                    if (pass == 0) {
+                        int viol = p0->mg[k] < 0.0 || p1->mg[k] < 0.0;
+                        if (viol && !(dmax(p0->mg[k], p1->mg[k]) + 2.0 * S >= 0.0)) search = 0;
+                    } else if (dmin(p0->mg[k], p1->mg[k]) - 2.0 * S <= 0.0) {
+                        search = 1;
+                    }
+                }
+                if (search && !section_search(P, g->th[c], g->th[c + 1], s, pass == 0 ? 1.0 : -1.0, hits))
+                    okay = 0;
+            }
+        }
+    }
+    free(d);
+    return okay;
+}
+
+/* merge the hidden-window points into the (sorted) grid and evaluate them */
+static int grid_insert(const Pose *P, Grid *g, Vec *hits) {
+    if (!hits->n) return 1;
+    qsort(hits->v, hits->n, sizeof(double), cmp_double);
+    int n = g->n, m = hits->n;
+    if (!grid_reserve(g, n + m)) return 0;
+    int i = n - 1, k = m - 1, out = n + m - 1;
+    while (k >= 0) {
+        if (i >= 0 && g->th[i] > hits->v[k]) {
+            g->th[out] = g->th[i];
+            g->pt[2 * out] = g->pt[2 * i];
+            g->pt[2 * out + 1] = g->pt[2 * i + 1];
+            i--;
+        } else {
+            g->th[out] = hits->v[k];
+            evaluate(P, hits->v[k], 2, &g->pt[2 * out]);
+            k--;
+        }
+        out--;
+    }
+    g->n = n + m;
+    return 1;
+}
+
+/* intervals._refine_ends: one bracket (good feasible, bad infeasible) moved to the
+ * feasibility change by Illinois regula falsi on the margin, or bisection by an event */
+static void base_and_f(const Pose *P, double th, int s, int *base, double *f) {
+    double q[7];
+    if (!branch(P, th, s, q)) {
+        *base = 0;
+        *f = -1.0;
+        return;
+    }
+    *base = P->lo[0] - LIMIT_TOL <= th && th <= P->hi[0] + LIMIT_TOL && q[1] <= P->hi[1] + LIMIT_TOL &&
+            q[3] <= P->hi[3] + LIMIT_TOL;
+    *f = margin_of(P, q) + LIMIT_TOL - END_SLACK;
+}
+
+static double refine_end(const Pose *P, double a, double b, int s) {
+    int base_a, base_b, base_c;
+    double fa, fb, fc, c;
+    base_and_f(P, a, s, &base_a, &fa);
+    base_and_f(P, b, s, &base_b, &fb);
+    if (!base_b) {
+        base_and_f(P, 0.5 * (a + b), s, &base_c, &fc);
+        if (!base_c) return a;
+        c = b + (a - b) * 1e-11 / fabs(b - a);
+        base_and_f(P, c, s, &base_c, &fc);
+        if (base_c && fc >= 0.0) {
+            a = c;
+            fa = fc;
+        }
+    }
+    int side = 0;
+    for (int it = 0; it < MAX_ITER; it++) {
+        if (fabs(b - a) <= BRACKET_TOL) break;
+        if (base_b && fa > fb) {
+            c = b - fb * (b - a) / (fb - fa);
+            double w = fabs(b - a);
+            c = fmin(fmax(c, fmin(a, b) + 0.01 * w), fmax(a, b) - 0.01 * w);
+        } else {
+            c = 0.5 * (a + b);
+        }
+        base_and_f(P, c, s, &base_c, &fc);
+        if (base_c && fc >= 0.0) {
+            a = c;
+            fa = fc;
+            if (side == 1) fb *= 0.5;
+            side = 1;
+        } else {
+            b = c;
+            if (base_c) fb = fc;
+            base_b = base_c;
+            if (side == -1) fa *= 0.5;
+            side = -1;
+        }
+    }
+    return a;
+}
+
+/* intervals._refine: the runs of feasible grid points of branch s, ends refined;
+ * iv[2 k], iv[2 k + 1] for k < returned count (≤ cap) */
+static int refine(const Pose *P, const Grid *g, int s, double *iv, int cap, int *needed) {
+    int n = 0, M = g->n;
+    for (int i = 0; i < M; i++) {
+        if (!g->pt[2 * i + s].ok || (i > 0 && g->pt[2 * (i - 1) + s].ok)) continue;
+        int e = i;
+        while (e + 1 < M && g->pt[2 * (e + 1) + s].ok) e++;
+        double lo = i > 0 ? refine_end(P, g->th[i], g->th[i - 1], s) : g->th[i];
+        double hi = e < M - 1 ? refine_end(P, g->th[e], g->th[e + 1], s) : g->th[e];
+        if (n < cap) {
+            iv[2 * n] = lo;
+            iv[2 * n + 1] = hi;
+        }
+        n++;
+        i = e;
+    }
+    *needed = n;
+    return n <= cap ? n : cap;
+}
+
+/* the whole scan: grid, hidden windows, and the refined intervals of both branches */
+typedef struct {
+    Grid g;
+    double *iv[2];
+    int niv[2];
+} Scan;
+
+static void scan_free(Scan *sc) {
+    grid_free(&sc->g);
+    free(sc->iv[0]);
+    free(sc->iv[1]);
+    sc->iv[0] = sc->iv[1] = NULL;
+}
+
+static int run_scan(const Pose *P, const double *window, int n_scan, Scan *sc) {
+    memset(sc, 0, sizeof(*sc));
+    Vec hits = {0, 0, NULL};
+    int okay = build_grid(P, window, n_scan, &sc->g) && hidden_windows(P, &sc->g, &hits) &&
+               grid_insert(P, &sc->g, &hits);
+    free(hits.v);
+    if (!okay) return 0;
+    for (int s = 0; s < 2; s++) {
+        int runs = 0;
+        for (int i = 0; i < sc->g.n; i++)
+            runs += sc->g.pt[2 * i + s].ok && !(i > 0 && sc->g.pt[2 * (i - 1) + s].ok);
+        sc->iv[s] = malloc((size_t)(2 * runs + 2) * sizeof(double));
+        if (!sc->iv[s]) return 0;
+        int needed;
+        sc->niv[s] = refine(P, &sc->g, s, sc->iv[s], runs, &needed);
+    }
+    return 1;
+}
+
+/* ---------------------------------------------------------------- nearest */
+
+typedef struct {
+    const Pose *P;
+    const double *qr, *wt;
+    int s;
+} Dist;
+
+static double dist(const Dist *D, double th, double *q) {
+    double buf[7];
+    double *x = q ? q : buf;
+    if (!branch(D->P, th, D->s, x)) return NAN;
+    double v = 0.0;
+    for (int j = 0; j < 7; j++) v += D->wt[j] * (x[j] - D->qr[j]) * (x[j] - D->qr[j]);
+    return v;
+}
+
+/* armar._newton_min: safeguarded Newton for min D on [a, b] inside the interval [lo, hi] */
+static double newton_min(const Dist *D, double t, double a, double b, double lo, double hi) {
+    double a0 = a, b0 = b;
+    int checked_a = 0, checked_b = 0;
+    for (int it = 0; it < NEWTON_ITERS; it++) {
+        double h = fmax(fmin(FD_STEP, fmin(0.1 * (t - lo), 0.1 * (hi - t))), 1e-12);
+        double dm = dist(D, t - h, NULL), d0 = dist(D, t, NULL), dp = dist(D, t + h, NULL);
+        double d1 = (dp - dm) / (2.0 * h);
+        double d2 = (dp - 2.0 * d0 + dm) / (h * h);
+        if (d1 > 0) b = t;
+        else if (d1 < 0) a = t;
+        double nw = (d2 > 0 && isfinite(d1)) ? t - d1 / d2 : 0.5 * (a + b);
+        if (!(a < nw && nw < b) || it >= 2) {
+            int use_b = d1 < 0 && b == b0, use_a = d1 > 0 && a == a0;
+            if ((use_b && !checked_b) || (!use_b && use_a && !checked_a)) {
+                double end = use_b ? b0 : a0;
+                if (use_b) checked_b = 1;
+                else checked_a = 1;
+                double e = fmax(fmin(FD_STEP, 0.1 * (b - a)), 1e-12);
+                double inner = use_b ? end - e : end + e;
+                if (dist(D, end, NULL) < dist(D, inner, NULL)) return end;
+            }
+        }
+        if (!(a < nw && nw < b)) nw = 0.5 * (a + b);
+        if (fabs(nw - t) < 1e-12 || b - a < 1e-12) return nw;
+        t = nw;
+    }
+    return t;
+}
+
+typedef struct {
+    double val, t;
+    int s;
+    double q[7];
+} Result;
+
+typedef struct {
+    double dgrid, bound;
+    int s;
+    double t0, a, b, lo, hi;
+} Candidate;
+
+static int cmp_candidate(const void *x, const void *y) {
+    const Candidate *u = x, *v = y;
+    const double ku[7] = {u->dgrid, u->bound, (double)u->s, u->t0, u->a, u->b, u->lo};
+    const double kv[7] = {v->dgrid, v->bound, (double)v->s, v->t0, v->a, v->b, v->lo};
+    for (int i = 0; i < 7; i++)
+        if (ku[i] != kv[i]) return ku[i] < kv[i] ? -1 : 1;
+    return (u->hi > v->hi) - (u->hi < v->hi);
+}
+
+typedef struct {
+    int n, cap;
+    void *v;
+    size_t size;
+} List;
+
+static void *list_push(List *l) {
+    if (l->n == l->cap) {
+        int cap = l->cap ? 2 * l->cap : 32;
+        void *p = realloc(l->v, (size_t)cap * l->size);
+        if (!p) return NULL;
+        l->v = p;
+        l->cap = cap;
+    }
+    return (char *)l->v + (size_t)(l->n++) * l->size;
+}
+
+/* armar._nearest_in (no restriction): 0 found (q, s, θ1 written), 1 no candidate, -1 memory */
+static int nearest_in(const Pose *P, const Scan *sc, const double *qr, const double *wt, double *q_out,
+                      double *info) {
+    const Grid *g = &sc->g;
+    int M = g->n;
+    List results = {0, 0, NULL, sizeof(Result)}, cands = {0, 0, NULL, sizeof(Candidate)};
+    double upper_bound = INFINITY;
+    int status = 0;
+    double *d = malloc((size_t)(M > 0 ? M : 1) * sizeof(double));
+    if (!d) return -1;
+    for (int s = 0; s < 2 && status == 0; s++) {
+        int niv = sc->niv[s];
+        const double *iv = sc->iv[s];
+        if (!niv) continue;
+        Dist D = {P, qr, wt, s};
+        /* distances on the grid, from the clipped feasible configurations */
+        for (int i = 0; i < M; i++) {
+            const Point *pt = &g->pt[2 * i + s];
+            if (!pt->ok) {
+                d[i] = INFINITY;
+                continue;
+            }
+            double v = 0.0;
+            for (int j = 0; j < 7; j++) {
+                double x = clamp(pt->q[j], P->lo[j], P->hi[j]) - qr[j];
+                v += wt[j] * x * x;
+            }
+            d[i] = v;
+        }
+        for (int k = 0; k < niv && status == 0; k++) {
+            double lo = iv[2 * k], hi = iv[2 * k + 1];
+            double ends[2] = {lo, hi}, vals[2] = {NAN, NAN};
+            int have[2] = {0, 0};
+            for (int e = 0; e < (hi > lo ? 2 : 1); e++) {
+                Result r;
+                r.val = dist(&D, ends[e], r.q);
+                if (isnan(r.val)) continue; /* the branch does not exist there */
+                r.t = ends[e];
+                r.s = s;
+                Result *slot = list_push(&results);
+                if (!slot) {
+                    status = -1;
+                    break;
+                }
+                *slot = r;
+                vals[e] = r.val;
+                have[e] = 1;
+            }
+            if (hi <= lo) {
+                have[1] = have[0];
+                vals[1] = vals[0];
+            }
+            /* the first and last cell of the interval */
+            int first = -1, last = -1;
+            for (int i = 0; i < M; i++)
+                if (g->th[i] > lo && g->th[i] < hi) {
+                    if (first < 0) first = i;
+                    last = i;
+                }
+            if (first < 0 || !have[0] || !have[1] || status) continue;
+            for (int e = 0; e < 2; e++) {
+                double end = ends[e], nxt = g->th[e == 0 ? first : last];
+                double d_end = vals[e], d_nxt = dist(&D, nxt, NULL);
+                if (!isfinite(d_nxt)) continue;
+                Candidate *c = list_push(&cands);
+                if (!c) {
+                    status = -1;
+                    break;
+                }
+                c->dgrid = fmin(d_end, d_nxt);
+                c->bound = fmin(d_end, d_nxt) - 2.0 * fabs(d_nxt - d_end);
+                c->s = s;
+                c->a = fmin(end, nxt);
+                c->b = fmax(end, nxt);
+                c->t0 = 0.5 * (c->a + c->b);
+                c->lo = lo;
+                c->hi = hi;
+            }
+        }
+        if (status) break;
+        /* grid local minima inside an interval */
+        int kk = -1;
+        for (int i = 0; i < M; i++) {
+            double th = g->th[i];
+            while (kk + 1 < niv && iv[2 * (kk + 1)] <= th) kk++;
+            int allowed = kk >= 0 && th <= iv[2 * kk + 1] && isfinite(d[i]);
+            if (!allowed) continue;
+            upper_bound = fmin(upper_bound, d[i]);
+            if (i == 0 || i == M - 1) continue;
+            if (!(d[i] <= d[i - 1] && d[i] <= d[i + 1])) continue;
+            double lo = iv[2 * kk], hi = iv[2 * kk + 1];
+            if (!(lo < th && th < hi)) continue;
+            double t_l = g->th[i - 1], t_m = th, t_r = g->th[i + 1];
+            double d_l = d[i - 1], d_m = d[i], d_r = d[i + 1];
+            double rise = 0.0;
+            int any = 0;
+            if (isfinite(d_l)) {
+                rise = d_l - d_m;
+                any = 1;
+            }
+            if (isfinite(d_r)) rise = any ? fmax(rise, d_r - d_m) : d_r - d_m;
+            double t0 = t_m;
+            if (isfinite(d_l) && isfinite(d_r)) {
+                double den = (t_m - t_l) * (d_m - d_r) - (t_m - t_r) * (d_m - d_l);
+                if (den != 0.0) {
+                    double num = (t_m - t_l) * (t_m - t_l) * (d_m - d_r) - (t_m - t_r) * (t_m - t_r) * (d_m - d_l);
+                    t0 = fmin(fmax(t_m - 0.5 * num / den, t_l), t_r);
+                }
+            }
+            Candidate *c = list_push(&cands);
+            if (!c) {
+                status = -1;
+                break;
+            }
+            c->dgrid = d_m;
+            c->bound = d_m - 2.0 * rise;
+            c->s = s;
+            c->t0 = t0;
+            c->a = fmax(lo, t_l);
+            c->b = fmin(hi, t_r);
+            c->lo = lo;
+            c->hi = hi;
+        }
+    }
+    free(d);
+    if (status == 0 && !results.n && !cands.n) status = 1;
+    if (status == 0) {
+        for (int i = 0; i < results.n; i++) upper_bound = fmin(upper_bound, ((Result *)results.v)[i].val);
+        qsort(cands.v, cands.n, sizeof(Candidate), cmp_candidate);
+        int nc = cands.n;
+        for (int i = 0; i < nc && status == 0; i++) {
+            Candidate c = ((Candidate *)cands.v)[i];
+            if (c.bound > upper_bound) continue;
+            Dist D = {P, qr, wt, c.s};
+            Result r;
+            r.t = newton_min(&D, c.t0, c.a, c.b, c.lo, c.hi);
+            r.s = c.s;
+            r.val = dist(&D, r.t, r.q);
+            if (isnan(r.val)) continue;
+            Result *slot = list_push(&results);
+            if (!slot) {
+                status = -1;
+                break;
+            }
+            *slot = r;
+            upper_bound = fmin(upper_bound, r.val);
+        }
+    }
+    if (status == 0) {
+        const Result *rs = results.v, *best = NULL;
+        for (int pass = 0; pass < 2 && !best; pass++) /* the feasible ones, else all */
+            for (int i = 0; i < results.n; i++) {
+                if (pass == 0 && !within(P, rs[i].q, ALL, 7)) continue;
+                if (!best || rs[i].val < best->val) best = &rs[i];
+            }
+        for (int j = 0; j < 7; j++) q_out[j] = clamp(best->q[j], P->lo[j], P->hi[j]);
+        info[0] = best->s;
+        info[1] = best->t;
+        info[2] = best->val;
+    }
+    free(results.v);
+    free(cands.v);
+    return status;
+}
+
+/* ---------------------------------------------------------------- entry points */
+
+/* ArmarIK.nearest after input validation: 0 found (q_out (7), info = branch, θ1, D),
+ * 1 no solution within the limits, -1 out of memory */
+int armar_nearest(const double *T, const double *arm, const double *qr, const double *wt, int n_scan,
+                  double *q_out, double *info) {
+    Pose P;
+    make_pose(T, arm, &P);
+    double sols[4][7]; /* at θ1 = q_ref[0], else at the first probe θ1 ± 0.03·2^i with any */
+    int ns = solve_at(&P, qr[0], sols);
+    for (int k = 0; k < ns; k++) {
+        double dev = 0.0;
+        for (int j = 0; j < 7; j++) dev = fmax(dev, fabs(sols[k][j] - qr[j]));
+        if (dev <= SAME_TOL) {
+            memcpy(q_out, sols[k], sizeof(sols[k]));
+            info[0] = -1.0; /* q_ref itself: branch not looked up */
+            info[1] = sols[k][0];
+            info[2] = 0.0;
+            return 0;
+        }
+    }
+    for (int i = 0; i < PROBE_LEVELS && !ns && wt[0] > 0; i++) {
+        double dd = 0.03 * ldexp(1.0, i);
+        int n1 = solve_at(&P, qr[0] - dd, sols);
+        ns = n1 + solve_at(&P, qr[0] + dd, sols + n1);
+    }
+    double window[2];
+    int use_window = 0;
+    if (ns && wt[0] > 0) {
+        double bound = INFINITY;
+        for (int k = 0; k < ns; k++) {
+            double v = 0.0;
+            for (int j = 0; j < 7; j++) v += wt[j] * (sols[k][j] - qr[j]) * (sols[k][j] - qr[j]);
+            bound = fmin(bound, v);
+        }
+        double r = sqrt(bound / wt[0]) * (1 + 1e-9) + 1e-12;
+        window[0] = qr[0] - r;
+        window[1] = qr[0] + r;
+        use_window = 1;
+    }
+    Scan sc;
+    if (!run_scan(&P, use_window ? window : NULL, n_scan, &sc)) {
+        scan_free(&sc);
+        return -1;
+    }
+    if (use_window && !sc.niv[0] && !sc.niv[1]) {
+        scan_free(&sc);
+        if (!run_scan(&P, NULL, n_scan, &sc)) {
+            scan_free(&sc);
+            return -1;
+        }
+    }
+    int status = (!sc.niv[0] && !sc.niv[1]) ? 1 : nearest_in(&P, &sc, qr, wt, q_out, info);
+    scan_free(&sc);
+    return status;
+}
+
+/* ArmarIK.scan: the grid theta (M), q (M, 2, 7) clipped and NaN where the branch does not
+ * exist, ok (M, 2), and the intervals of both branches, iv (2, cap_iv, 2) with counts
+ * n_iv (2). Returns 0, or -2 when a capacity is too small (m_out and n_iv then say what
+ * is needed), or -1 out of memory. */
+int armar_scan(const double *T, const double *arm, const double *window, int n_scan, int cap, double *theta,
+               double *q, unsigned char *ok, int *m_out, int cap_iv, double *iv, int *n_iv) {
+    Pose P;
+    make_pose(T, arm, &P);
+    Scan sc;
+    if (!run_scan(&P, window, n_scan, &sc)) {
+        scan_free(&sc);
+        return -1;
+    }
+    int M = sc.g.n;
+    *m_out = M;
+    n_iv[0] = sc.niv[0];
+    n_iv[1] = sc.niv[1];
+    if (M > cap || sc.niv[0] > cap_iv || sc.niv[1] > cap_iv) {
+        scan_free(&sc);
+        return -2;
+    }
+    for (int i = 0; i < M; i++) {
+        theta[i] = sc.g.th[i];
+        for (int s = 0; s < 2; s++) {
+            const Point *pt = &sc.g.pt[2 * i + s];
+            ok[2 * i + s] = (unsigned char)pt->ok;
+            double full[7];
+            const double *x = pt->q;
+            if (pt->exists && !pt->base) { /* its wrist angles were skipped by the scan */
+                branch(&P, sc.g.th[i], s, full);
+                x = full;
+            }
+            for (int j = 0; j < 7; j++) q[14 * i + 7 * s + j] = pt->exists ? clamp(x[j], P.lo[j], P.hi[j]) : NAN;
+        }
+    }
+    for (int s = 0; s < 2; s++)
+        memcpy(iv + (size_t)2 * cap_iv * s, sc.iv[s], (size_t)2 * sc.niv[s] * sizeof(double));
+    scan_free(&sc);
+    return 0;
+}
