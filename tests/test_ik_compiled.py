@@ -109,3 +109,29 @@ def test_compile_switch(arm, monkeypatch):
     assert not ik.compiled
     q = np.array([0.2, 0.5, -0.5, 1.0, 1.5, 0.1, 0.1])
     np.testing.assert_allclose(ik.nearest(arm.fk(q), q), q, atol=1e-9)
+
+
+def test_solve_and_batch_match_python(arm, pair):
+    compiled, python = pair
+    rng = np.random.default_rng(14)
+    Q = rng.uniform(arm.lower, arm.upper, size=(5000, 7))
+    Ts = arm.fk_batch(Q)
+    th = np.where(rng.random(5000) < 0.5, Q[:, 0], rng.uniform(arm.lower[0] - 0.1, arm.upper[0] + 0.1, 5000))
+    qc, okc = compiled.solve_batch(Ts, th)
+    qp, okp = python.solve_batch(Ts, th)
+    # feasibility agrees except (possibly) on the tolerance edge of a limit
+    for i, s in zip(*np.nonzero(okc != okp), strict=True):
+        q = qc[i, s] if okc[i, s] else qp[i, s]
+        assert np.min(np.minimum(np.abs(q - arm.lower), np.abs(q - arm.upper))) < 1e-8
+    assert np.mean(okc == okp) > 0.999
+    both = okc & okp
+    fk = arm.fk_batch(qc[both])
+    assert np.max(np.abs(fk - np.repeat(Ts[:, None], 2, axis=1)[both])) < 1e-10
+    assert np.all(qc[okc] >= arm.lower) and np.all(qc[okc] <= arm.upper)
+    assert np.all(np.isnan(qc[~okc]))
+    assert np.all(okc[th == Q[:, 0]].any(axis=1))  # the generating configuration is found
+    for i in range(0, 5000, 50):
+        a, b = compiled.solve(Ts[i], th[i]), python.solve(Ts[i], th[i])
+        assert a.shape == b.shape
+        for q in a:
+            assert _exact(arm, q, Ts[i])

@@ -120,6 +120,8 @@ class ArmarIK:
             raise InvalidInput(f"theta1 must be a finite angle in radians, got {theta1!r}") from None
         if not math.isfinite(th1):
             raise InvalidInput(f"theta1 must be a finite angle in radians, got {theta1!r}")
+        if self._native is not None:
+            return self._native.solve(T, th1)
         rows = T[:3].tolist()
         R = [r[:3] for r in rows]
         w = [rows[i][3] - self.l_h * rows[i][0] for i in range(3)]
@@ -142,6 +144,9 @@ class ArmarIK:
             sl = slice(i, i + _BATCH_CHUNK)
             Tc = Ts[sl]
             bad[sl] = _not_rigid(Tc)
+            if self._native is not None:
+                q[sl], ok[sl] = self._native.solve_batch(Tc, th[sl])
+                continue
             qc, exists, inlim = solve_arrays(
                 self.lengths, self.lower, self.upper, self._wrist(Tc), Tc[:, :3, :3], th[sl]
             )

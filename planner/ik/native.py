@@ -41,6 +41,10 @@ def _library():
             lib.armar_nearest.restype = i32
             lib.armar_scan.argtypes = [ptr, ptr, ptr, i32, i32, ptr, ptr, ptr, ptr, i32, ptr, ptr]
             lib.armar_scan.restype = i32
+            lib.armar_solve.argtypes = [ptr, ptr, ctypes.c_double, ptr]
+            lib.armar_solve.restype = i32
+            lib.armar_solve_batch.argtypes = [i32, ptr, ptr, ptr, ptr, ptr]
+            lib.armar_solve_batch.restype = None
         _LIBRARY.append(lib)
     return _LIBRARY[0]
 
@@ -61,6 +65,25 @@ class CompiledSearch:
         self._lib = lib
         self._arm = np.ascontiguousarray(np.concatenate([[l_h], lengths, lower, upper]), dtype=float)
         self._arm_ptr = self._arm.ctypes.data
+
+    def solve(self, T: np.ndarray, theta1: float) -> np.ndarray:
+        """The solutions of T (4, 4) within the limits at θ1 [rad]: (k, 7), k ≤ 2, σ = +1 first."""
+        T = np.ascontiguousarray(T, dtype=float)
+        q = np.empty((2, 7))
+        return q[: self._lib.armar_solve(T.ctypes.data, self._arm_ptr, theta1, q.ctypes.data)]
+
+    def solve_batch(self, Ts: np.ndarray, theta1s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Both branches for poses Ts (N, 4, 4) at θ1s (N,): q (N, 2, 7) clipped, NaN where not
+        ok, and ok (N, 2) (the branch exists and is within all limits)."""
+        Ts = np.ascontiguousarray(Ts, dtype=float)
+        theta1s = np.ascontiguousarray(theta1s, dtype=float)
+        n = len(Ts)
+        q = np.empty((n, 2, 7))
+        ok = np.empty((n, 2), dtype=np.uint8)
+        self._lib.armar_solve_batch(
+            n, Ts.ctypes.data, self._arm_ptr, theta1s.ctypes.data, q.ctypes.data, ok.ctypes.data
+        )
+        return q, ok.view(bool)
 
     def nearest(self, T: np.ndarray, q_ref: np.ndarray, weights: np.ndarray, *, n_scan: int):
         """argmin Σ_j w_j (q_j − q_ref,j)² over the solutions of T (4, 4) within the limits.

@@ -984,3 +984,27 @@ int armar_scan(const double *T, const double *arm, const double *window, int n_s
     scan_free(&sc);
     return 0;
 }
+
+/* ArmarIK.solve: the solutions within the limits at θ1, clipped, into q (2, 7); their count */
+int armar_solve(const double *T, const double *arm, double th1, double *q) {
+    Pose P;
+    make_pose(T, arm, &P);
+    return solve_at(&P, th1, (double(*)[7])q);
+}
+
+/* ArmarIK.solve_batch: for n poses Ts (n, 4, 4) and θ1s (n), both branches q (n, 2, 7),
+ * clipped into the limits, NaN where not ok; ok (n, 2) exists and within all limits */
+void armar_solve_batch(int n, const double *Ts, const double *arm, const double *th1s, double *q,
+                       unsigned char *ok) {
+    for (int i = 0; i < n; i++) {
+        Pose P;
+        Point pt[2];
+        make_pose(Ts + 16 * i, arm, &P);
+        evaluate(&P, th1s[i], 2, pt);
+        for (int s = 0; s < 2; s++) {
+            double *out = q + 14 * i + 7 * s;
+            ok[2 * i + s] = (unsigned char)pt[s].ok;
+            for (int j = 0; j < 7; j++) out[j] = pt[s].ok ? clamp(pt[s].q[j], P.lo[j], P.hi[j]) : NAN;
+        }
+    }
+}
