@@ -29,33 +29,51 @@ def _inside(th, ivs, slack=0.0):
     return out
 
 
+def _check_against_dense_scan(arm, ik, T, th):
+    ok = _feasible(ik, T, th)
+    for s, sigma in enumerate((1, -1)):
+        ivs = ik.intervals(T, branch=sigma)
+        inside = _inside(th, ivs)
+        # every dense feasible point lies in an interval, every point inside is feasible,
+        # except within 1e-9 rad of an end
+        near_end = _inside(th, [(lo, lo) for lo, _ in ivs] + [(hi, hi) for _, hi in ivs], slack=1e-9)
+        assert np.all((ok[:, s] == inside) | near_end)
+        # the ends are exact to 1e-9 rad: feasible at the end, infeasible 1e-9 beyond
+        for lo, hi in ivs:
+            ends = np.array([lo, hi])
+            assert _feasible(ik, T, ends)[:, s].all()
+            out = np.array([lo - 1e-9, hi + 1e-9])
+            inner = (out > arm.lower[0]) & (out < arm.upper[0])
+            assert not _feasible(ik, T, out[inner])[:, s].any()
+    union = ik.intervals(T)
+    assert np.all(
+        ok.any(axis=1) == _inside(th, union) | _inside(th, [(a, a) for iv in union for a in iv], 1e-9)
+    )
+    return union
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_intervals_match_dense_scan(arm, ik, seed):
     rng = np.random.default_rng(seed)
     th = np.linspace(arm.lower[0], arm.upper[0], 200001)  # 15.7 µrad spacing
     for _ in range(5):
         q = rng.uniform(arm.lower, arm.upper)
-        T = arm.fk(q)
-        ok = _feasible(ik, T, th)
-        for s, sigma in enumerate((1, -1)):
-            ivs = ik.intervals(T, branch=sigma)
-            inside = _inside(th, ivs)
-            # every dense feasible point lies in an interval, every point inside is feasible,
-            # except within 1e-9 rad of an end
-            near_end = _inside(th, [(lo, lo) for lo, _ in ivs] + [(hi, hi) for _, hi in ivs], slack=1e-9)
-            assert np.all((ok[:, s] == inside) | near_end)
-            # the ends are exact to 1e-9 rad: feasible at the end, infeasible 1e-9 beyond
-            for lo, hi in ivs:
-                ends = np.array([lo, hi])
-                assert _feasible(ik, T, ends)[:, s].all()
-                out = np.array([lo - 1e-9, hi + 1e-9])
-                inner = (out > arm.lower[0]) & (out < arm.upper[0])
-                assert not _feasible(ik, T, out[inner])[:, s].any()
-        union = ik.intervals(T)
+        union = _check_against_dense_scan(arm, ik, arm.fk(q), th)
         assert any(lo <= q[0] <= hi for lo, hi in union)
-        assert np.all(
-            ok.any(axis=1) == _inside(th, union) | _inside(th, [(a, a) for iv in union for a in iv], 1e-9)
-        )
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_intervals_near_the_stretched_arm(arm, compiled):
+    # θ4 = 1.8 mrad: θ3 and θ5 turn by ~0.6 rad per grid cell; θ5 dips out of its range for
+    # 0.3 mrad inside a cell whose other end θ3 already violates (found by a dense check of
+    # 2,500 random poses; the grid is now subdivided where a margin changes fast)
+    q = np.array([-1.275090007330777, 1.207846188977364, -0.5853283431090897, 0.001787005208714307,
+                  3.2720080402435805, -0.4030625233777928, -0.166118900766121])  # fmt: skip
+    ik = pl.ik.ArmarIK(arm, compiled=compiled)
+    th = np.linspace(-1.2760, -1.2710, 50001)  # 0.1 µrad spacing around the dip
+    T = arm.fk(q)
+    _check_against_dense_scan(arm, ik, T, th)
+    assert len([iv for iv in ik.intervals(T, branch=1) if iv[1] > -1.2760 and iv[0] < -1.2710]) == 3
 
 
 def test_solve_all_spreads_over_every_interval(arm, ik):

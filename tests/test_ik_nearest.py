@@ -180,3 +180,28 @@ def test_follow_from_q0_and_errors(arm, ik):
         ik.follow(Ts, dt=0.0)
     with pytest.raises(pl.InvalidInput):
         ik.follow(Ts[:, :3])
+
+
+def test_humanlike_with_a_margin_from_the_limits(arm, ik):
+    T = arm.fk(np.radians([20, 40, -60, 90, 120, 0, 0]))
+    m = ik.humanlike_posture(T).q_model
+
+    def margin(q):
+        return np.min(np.minimum(q - arm.lower, arm.upper - q))
+
+    q0 = ik.humanlike(T)
+    assert margin(q0) < 1e-9  # the plain nearest solution sits on a limit (θ6 = −45°)
+    dense = ik.solve_all(T, per_interval=3000)
+    for mg in (0.05, 0.2):
+        q = ik.humanlike(T, margin=mg)
+        assert np.max(np.abs(arm.fk(q) - T)) < 1e-12
+        assert margin(q) >= mg - 1e-12
+        # the nearest to the posture among the dense solutions that keep the margin
+        keep = dense[np.min(np.minimum(dense - arm.lower, arm.upper - dense), axis=1) >= mg]
+        best = np.linalg.norm(keep[:, :4] - m, axis=1).min()
+        assert np.linalg.norm(q0[:4] - m) <= np.linalg.norm(q[:4] - m) <= best + 1e-12
+    # a margin no solution keeps: the nearest within the full limits
+    np.testing.assert_allclose(ik.humanlike(T, margin=0.78), q0, atol=1e-12)
+    for bad in (-0.1, 0.8, float("nan"), "x"):
+        with pytest.raises(pl.InvalidInput, match="margin"):
+            ik.humanlike(T, margin=bad)

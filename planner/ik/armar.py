@@ -72,6 +72,7 @@ class ArmarIK:
         self._upper_list = self.upper.tolist()
         self._native = search_for(self.l_h, self.lengths, self.lower, self.upper) if compiled else None
         self.compiled = self._native is not None
+        self._inner = {}  # margin → this solver with shrunk limits (see nearest)
 
     def __repr__(self) -> str:
         return f"ArmarIK(l_s={self.l_s}, l_u={self.l_u}, l_f={self.l_f}, l_h={self.l_h})"
@@ -207,7 +208,7 @@ class ArmarIK:
                 out.append(q[ok, s])
         return np.concatenate(out, axis=0)
 
-    def nearest(self, T, q_ref, *, weights=None) -> np.ndarray:
+    def nearest(self, T, q_ref, *, weights=None, margin: float = 0.0) -> np.ndarray:
         """The feasible solution nearest to q_ref: argmin Σ_j w_j (q_j − q_ref,j)² (eq. 5 of
         Hersch & Billard for w = 1), shape (7,).
 
@@ -222,12 +223,22 @@ class ArmarIK:
         only to ~1e-8.
         ``nearest(fk(q), q)`` returns q except where θ4 ≈ 0 (stretched arm: only θ3 + θ5
         is determined there). Raises :class:`Unreachable` when there is no solution.
+
+        ``margin`` [rad] ≥ 0 keeps every joint at least that far inside its limits: the
+        same search with every range shrunk by ``margin`` at both ends; when no solution
+        keeps that margin, the nearest within the full limits is returned.
         """
         T = self._pose(T)
         q_ref = self.arm.check_q(q_ref, "q_ref")
         wts = np.ones(7) if weights is None else as_vector(weights, 7, "weights")
         if np.any(wts < 0) or not np.any(wts > 0):
             raise InvalidInput("weights must be ≥ 0 with at least one > 0")
+        if margin != 0.0:
+            inner = self._shrunk(margin)
+            try:
+                return inner.nearest(T, q_ref, weights=wts)
+            except Unreachable:
+                pass  # no solution keeps the margin: the nearest within the full limits
         if self._native is not None:
             found = self._native.nearest(T, q_ref, wts, n_scan=N_SCAN)
             if found is None:
@@ -252,6 +263,30 @@ class ArmarIK:
             sc = self.scan(T)  # the solution at q_ref[0] sat on a limit: scan everything
         self._require(sc, T)
         return self._nearest_in(sc, T, q_ref, wts)[0]
+
+    def _shrunk(self, margin) -> ArmarIK:
+        """This solver with every joint range shrunk by ``margin`` rad at both ends (cached)."""
+        try:
+            m = float(margin)
+        except (TypeError, ValueError):
+            m = math.nan
+        half = 0.5 * float(np.min(self.upper - self.lower))
+        if not (0.0 <= m < half):
+            raise InvalidInput(
+                f"margin must be an angle in [0, {half:.4f}) rad (half the narrowest joint range), "
+                f"got {margin!r}"
+            )
+        if m not in self._inner:
+            inner = object.__new__(ArmarIK)
+            inner.__dict__.update(self.__dict__)
+            inner.lower, inner.upper = self.lower + m, self.upper - m
+            inner._lower_list, inner._upper_list = inner.lower.tolist(), inner.upper.tolist()
+            inner._native = (
+                search_for(self.l_h, self.lengths, inner.lower, inner.upper) if self.compiled else None
+            )
+            inner._inner = {}
+            self._inner[m] = inner
+        return self._inner[m]
 
     def _probe(self, T, theta1: float) -> np.ndarray:
         """Feasible solutions (k, 7) at the nearest of θ1 ± 0.03·2^i rad (i = 0…6) that has any:
@@ -379,19 +414,22 @@ class ArmarIK:
         q[2] = self.lower[2] - LIMIT_TOL + (q[2] - self.lower[2] + LIMIT_TOL) % (2 * math.pi)
         return replace(p, q_model=q)
 
-    def humanlike(self, T) -> np.ndarray:
+    def humanlike(self, T, *, margin: float = 0.0) -> np.ndarray:
         """Asfour & Dillmann, Section IV: the exact solution (7,) nearest to the human-like posture.
 
         The posture θ1…θ4 of :meth:`humanlike_posture` misses the hand pose; the result
         is the feasible solution minimizing Σ_{j≤4} (θ_j − θ_j^model)² over every
         interval and branch (θ5…θ7 follow from the pose). The paper instead moves the
         elbow height iteratively until the limits hold; the exact intervals make that
-        search unnecessary. Raises :class:`Unreachable` when the pose has no solution.
+        search unnecessary. That nearest solution can sit on a joint limit (an interval
+        end); ``margin`` [rad] keeps every joint that far inside its limits where the
+        pose allows it (see :meth:`nearest`). Raises :class:`Unreachable` when the pose
+        has no solution.
         """
         T = self._pose(T)
         q_ref = np.zeros(7)
         q_ref[:4] = self.humanlike_posture(T).q_model
-        return self.nearest(T, q_ref, weights=HUMANLIKE_WEIGHTS)
+        return self.nearest(T, q_ref, weights=HUMANLIKE_WEIGHTS, margin=margin)
 
     def follow(self, Ts, *, q0=None, humanlike: bool = True, pull: float = 0.1, dt: float = 0.01):
         """Joint trajectory for hand poses Ts (N, 4, 4): see :func:`planner.ik.follow.follow`."""

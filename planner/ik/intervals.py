@@ -26,16 +26,18 @@ change of feasibility between neighbouring points is then refined until the brac
 below 1e-13 rad: by regula falsi (Illinois) on the smallest signed limit margin of θ3,
 θ5, θ6, θ7, which is continuous in θ1, or by bisection next to a closed-form event.
 Interval ends at the closed-form events are exact (the grid contains them); the
-others are exact to ~1e-13 rad.
+others are exact to ~1e-13 rad, on the side where θ3, θ5, θ6, θ7 are within their limits
+(by 1e-13 rad), so the solution at an end is exact without clipping.
 
 Between two grid points (step ≈ 2.6 mrad by default) feasibility could change twice: a
 narrow feasible window, or a narrow infeasible dip. These are searched for with the
 margins of θ3, θ5, θ6, θ7 (signed distances to the ranges, continuous in θ1): around
 grid extrema of a margin that could cross 0 within a cell, and in cells whose two ends
 violate different joints (see ``_hidden_windows``). That search assumes the margins are
-smooth on the scale of a cell, so it is a safeguard, not a proof: a window narrower
-than the grid step with a sharper margin profile can still be missed (none was, on 400
-random poses × 2 branches checked against a 200,001-point scan).
+smooth on the scale of a cell; cells over which a margin changes by more than 0.05 rad
+are subdivided first (``_subdivide``: near the stretched arm θ3 and θ5 turn by ~0.6 rad
+per cell). It is a safeguard, not a proof: a window narrower than a cell with a sharper
+margin profile can still be missed (see benchmarks/ik.md for the dense-scan check).
 """
 
 from __future__ import annotations
@@ -50,10 +52,13 @@ from planner.ik.closed_form import LIMIT_TOL, branch_scalar, scanned_margin, sol
 __all__ = ["Scan", "scan_theta1", "closed_form_breakpoints", "merge_intervals"]
 
 N_SCAN = 1200  # grid points over the full θ1 range (π rad for Table I)
+_SMOOTH = 0.05  # rad: a cell over which a limit margin changes more than this is subdivided
+_SUBDIV_MAX = 32  # sub-cells per cell and round
+_SUBDIV_ROUNDS = 3
 _SECTIONS = 33
 _CLOSED = [0, 1, 3]  # θ1, θ2, θ4: the limits with closed-form events
 _BRACKET_TOL = 1e-13
-_END_SLACK = 1e-13  # rad of margin kept at a refined interval end
+_END_SLACK = 1e-13  # rad kept inside the θ3, θ5, θ6, θ7 limits at a refined interval end
 _MAX_ITER = 200  # regula falsi / bisection steps per interval end (≈ 10–45 are used)
 _MAX_ROUNDS = 16  # 33¹⁶ ≫ π / 1e-13: never reached unless the bracket stops shrinking
 
@@ -168,6 +173,7 @@ def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN, window=Non
         pieces.append(np.linspace(a, b, m + 1)[1:])
     theta = np.concatenate(pieces)
     q, exists, inlim, margin = solve_arrays(lengths, lower, upper, w, R, theta, margins=True)
+    theta, q, exists, inlim, margin = _subdivide(lengths, lower, upper, w, R, theta, q, exists, inlim, margin)
     ok = exists & inlim.all(axis=-1)
     hidden = _hidden_windows(lengths, lower, upper, w, R, theta, exists & inlim[..., _CLOSED].all(-1), margin)
     if hidden.size:
@@ -176,6 +182,34 @@ def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN, window=Non
         ok = exists & inlim.all(axis=-1)
     branch = tuple(_refine(lengths, lower, upper, w, R, theta, ok[:, s], s) for s in (0, 1))
     return Scan(theta=theta, q=q, ok=ok, branch_intervals=branch)
+
+
+def _subdivide(lengths, lower, upper, w, R, theta, q, exists, inlim, margin):
+    """Refine the grid where it is too coarse for the margins: a cell (both ends within the
+    θ1, θ2, θ4 limits, either branch) over which a margin of θ3, θ5, θ6 or θ7 changes by
+    Δ > ``_SMOOTH`` rad is cut into k = min(⌈Δ / _SMOOTH⌉, 32) equal sub-cells, for up to
+    3 rounds. That happens near the stretched arm (θ4 → 0), where θ3 and θ5 turn fast with
+    θ1: ~0.6 rad per 1-mrad cell, with infeasible dips narrower than a cell inside. Returns
+    the grid and its evaluation (θ (M,), q, exists, inlim, margin) with the new points."""
+    for _ in range(_SUBDIV_ROUNDS):
+        base = exists & inlim[..., _CLOSED].all(axis=-1)
+        both = base[:-1] & base[1:]
+        with np.errstate(invalid="ignore"):
+            change = np.where(both[..., None], np.abs(np.diff(margin, axis=0)), 0.0).max(axis=(1, 2))
+        k = np.minimum(np.ceil(change / _SMOOTH), _SUBDIV_MAX).astype(int)
+        cells = np.flatnonzero(k > 1)
+        if not cells.size:
+            break
+        new = np.concatenate(
+            [theta[c] + (theta[c + 1] - theta[c]) * (np.arange(1, k[c]) / k[c]) for c in cells]
+        )
+        parts = solve_arrays(lengths, lower, upper, w, R, new, margins=True)
+        order = np.argsort(np.concatenate([theta, new]), kind="stable")
+        theta, q, exists, inlim, margin = (
+            np.concatenate([old, add])[order]
+            for old, add in zip((theta, q, exists, inlim, margin), (new, *parts), strict=True)
+        )
+    return theta, q, exists, inlim, margin
 
 
 def _hidden_windows(lengths, lower, upper, w, R, theta, base_ok, margin) -> np.ndarray:
@@ -291,8 +325,8 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
             return False, -1.0
         tol = LIMIT_TOL
         base = lo_l[0] - tol <= th <= hi_l[0] + tol and q[1] <= hi_l[1] + tol and q[3] <= hi_l[3] + tol
-        # a hair inside the tolerance, so that every evaluator agrees the end is feasible
-        return base, scanned_margin(q, lo_l, hi_l) + tol - _END_SLACK
+        # a hair inside the limits: the solution at the end needs no clipping (exact FK)
+        return base, scanned_margin(q, lo_l, hi_l) - _END_SLACK
 
     out = np.empty(len(good))
     for k, (a, b) in enumerate(zip(good.tolist(), bad.tolist(), strict=True)):

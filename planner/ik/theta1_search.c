@@ -25,6 +25,9 @@
 #define NEWTON_ITERS 30
 #define SAME_TOL 1e-9
 #define PROBE_LEVELS 7
+#define SMOOTH 0.05 /* rad: a cell over which a limit margin changes more is subdivided */
+#define SUBDIV_MAX 32
+#define SUBDIV_ROUNDS 3
 
 static const double TWO_PI = 2.0 * 3.141592653589793;
 static const double PI = 3.141592653589793;
@@ -538,7 +541,7 @@ static void base_and_f(const Pose *P, double th, int s, int *base, double *f) {
     }
     *base = P->lo[0] - LIMIT_TOL <= th && th <= P->hi[0] + LIMIT_TOL && q[1] <= P->hi[1] + LIMIT_TOL &&
             q[3] <= P->hi[3] + LIMIT_TOL;
-    *f = margin_of(P, q) + LIMIT_TOL - END_SLACK;
+    *f = margin_of(P, q) - END_SLACK;
 }
 
 static double refine_end(const Pose *P, double a, double b, int s) {
@@ -604,6 +607,35 @@ static int refine(const Pose *P, const Grid *g, int s, double *iv, int cap, int 
     return n <= cap ? n : cap;
 }
 
+/* intervals._subdivide: cells over which a margin changes by Δ > SMOOTH are cut into
+ * min(⌈Δ / SMOOTH⌉, SUBDIV_MAX) equal sub-cells, for up to SUBDIV_ROUNDS rounds */
+static int subdivide(const Pose *P, Grid *g) {
+    for (int round = 0; round < SUBDIV_ROUNDS; round++) {
+        Vec add = {0, 0, NULL};
+        for (int c = 0; c + 1 < g->n; c++) {
+            double change = 0.0;
+            for (int s = 0; s < 2; s++) {
+                const Point *p0 = &g->pt[2 * c + s], *p1 = &g->pt[2 * (c + 1) + s];
+                if (!(p0->base && p1->base)) continue;
+                for (int k = 0; k < 4; k++) change = dmax(change, fabs(p1->mg[k] - p0->mg[k]));
+            }
+            double kk = ceil(change / SMOOTH);
+            int k = kk < SUBDIV_MAX ? (int)kk : SUBDIV_MAX;
+            double a = g->th[c], b = g->th[c + 1];
+            for (int i = 1; i < k; i++)
+                if (!vec_push(&add, a + (b - a) * ((double)i / k))) {
+                    free(add.v);
+                    return 0;
+                }
+        }
+        int n_add = add.n, okay = grid_insert(P, g, &add);
+        free(add.v);
+        if (!okay) return 0;
+        if (!n_add) break;
+    }
+    return 1;
+}
+
 /* the whole scan: grid, hidden windows, and the refined intervals of both branches */
 typedef struct {
     Grid g;
@@ -621,7 +653,7 @@ static void scan_free(Scan *sc) {
 static int run_scan(const Pose *P, const double *window, int n_scan, Scan *sc) {
     memset(sc, 0, sizeof(*sc));
     Vec hits = {0, 0, NULL};
-    int okay = build_grid(P, window, n_scan, &sc->g) && hidden_windows(P, &sc->g, &hits) &&
+    int okay = build_grid(P, window, n_scan, &sc->g) && subdivide(P, &sc->g) && hidden_windows(P, &sc->g, &hits) &&
                grid_insert(P, &sc->g, &hits);
     free(hits.v);
     if (!okay) return 0;
