@@ -1,10 +1,13 @@
 """Benchmark of planner.ik on the ARMAR arm against peer numeric IK solvers.
 
-    python benchmarks/ik.py [--poses 10000] [--batch 100000] [--seed 0]
+    python benchmarks/ik.py [--poses 10000] [--batch 100000] [--seed 0] [--dense 0]
 
 Prints a Markdown report: per-call medians of ArmarIK.solve, intervals, nearest,
-humanlike and solve_numeric; solve_batch throughput on ``--batch`` poses next to the
-vectorized NumPy FK (``arm.fk_batch``) of the same batch; and success rate and time on
+humanlike and solve_numeric, for the compiled θ1 search (the default) and the Python
+implementation (``ArmarIK(arm, compiled=False)``) on the same poses, alternating; solve_batch
+throughput on ``--batch`` poses next to the vectorized NumPy FK (``arm.fk_batch``) of the
+same batch; with ``--dense N``, the intervals of N random poses against a 200,001-point
+scan of θ1 (a correctness check of the hidden-window search); and success rate and time on
 ``--poses`` poses sampled from random in-limit configurations (TRAC-IK's protocol) for
 
 * ``ArmarIK.nearest`` (closed form, exact global nearest to the seed),
@@ -41,6 +44,37 @@ def _median_us(fn, args_list) -> float:
         fn(*args)
         times.append(time.perf_counter() - t)
     return 1e6 * float(np.median(times))
+
+
+def _paired_us(fns, args_list, *, rounds: int = 3) -> list[float]:
+    """Medians [µs] of each of ``fns`` on the same calls, the functions alternating within
+    every round (so that both see the same machine load); the best round's median each."""
+    best = [np.inf] * len(fns)
+    for _ in range(rounds):
+        for k, fn in enumerate(fns):
+            best[k] = min(best[k], _median_us(fn, args_list))
+    return best
+
+
+def _dense_check(arm, ik, n: int, seed: int) -> tuple[int, int]:
+    """Branches (of 2n) whose intervals miss a feasible point of a 200,001-point θ1 scan, and
+    branches with an infeasible scan point inside an interval farther than 1e-9 rad from its ends."""
+    rng = np.random.default_rng(seed)
+    th = np.linspace(arm.lower[0], arm.upper[0], 200001)
+    missed = extra = 0
+    for _ in range(n):
+        T = arm.fk(rng.uniform(arm.lower, arm.upper))
+        _, ok = ik.solve_batch(np.broadcast_to(T, (len(th), 4, 4)), th)
+        sc = ik.scan(T)
+        for s in (0, 1):
+            inside = np.zeros(len(th), dtype=bool)
+            near = np.zeros(len(th), dtype=bool)
+            for lo, hi in sc.branch_intervals[s]:
+                inside |= (th >= lo) & (th <= hi)
+                near |= (np.abs(th - lo) <= 1e-9) | (np.abs(th - hi) <= 1e-9)
+            missed += bool(np.any(ok[:, s] & ~inside & ~near))
+            extra += bool(np.any(inside & ~ok[:, s] & ~near))
+    return missed, extra
 
 
 def _clik(arm, T, q0, *, eps=1e-7, it_max=1000, dt=0.1, damp=1e-12):
@@ -133,10 +167,14 @@ def main(argv=None) -> None:
     parser.add_argument("--calls", type=int, default=500, help="poses for the per-call medians")
     parser.add_argument("--accept", type=float, default=1e-6, help="max |T(q) - T| entry counted as success")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--dense", type=int, default=0, help="poses for the dense-scan check of the intervals"
+    )
     args = parser.parse_args(argv)
 
     arm = pl.robots.armar7()
     ik = pl.ik.ArmarIK(arm)
+    py = pl.ik.ArmarIK(arm, compiled=False)
     rng = np.random.default_rng(args.seed)
     Q = rng.uniform(arm.lower, arm.upper, size=(args.poses, 7))
     Ts = arm.fk_batch(Q)
@@ -147,28 +185,36 @@ def main(argv=None) -> None:
     Qh = rng.uniform(hoap.lower, hoap.upper, size=(n, 4))
     Qh0 = np.clip(Qh + rng.normal(scale=0.1, size=(n, 4)), hoap.lower, hoap.upper)
 
-    calls = [
+    paired = [
         (
             "ArmarIK.solve(T, θ1)",
             "≤ 15 µs",
-            _median_us(ik.solve, [(Ts[i], Q[i, 0]) for i in range(args.poses)]),
+            "solve",
+            [(Ts[i], Q[i, 0]) for i in range(min(args.poses, 2000))],
         ),
-        ("ArmarIK.intervals(T)", "", _median_us(ik.intervals, [(Ts[i],) for i in range(n)])),
+        ("ArmarIK.intervals(T)", "", "intervals", [(Ts[i],) for i in range(n)]),
         (
             "ArmarIK.nearest(T, q_ref), q_ref = q + N(0, 0.1²)",
             "≤ 300 µs",
-            _median_us(ik.nearest, [(Ts[i], noisy[i]) for i in range(n)]),
+            "nearest",
+            [(Ts[i], noisy[i]) for i in range(n)],
         ),
         (
             "ArmarIK.nearest(T, q_ref), q_ref a random seed",
             "≤ 300 µs",
-            _median_us(ik.nearest, [(Ts[i], seeds[i]) for i in range(n)]),
+            "nearest",
+            [(Ts[i], seeds[i]) for i in range(n)],
         ),
-        ("ArmarIK.nearest(fk(q), q)", "", _median_us(ik.nearest, [(Ts[i], Q[i]) for i in range(n)])),
-        ("ArmarIK.humanlike(T)", "", _median_us(ik.humanlike, [(Ts[i],) for i in range(n)])),
+        ("ArmarIK.nearest(fk(q), q)", "", "nearest", [(Ts[i], Q[i]) for i in range(n)]),
+        ("ArmarIK.humanlike(T)", "", "humanlike", [(Ts[i],) for i in range(n)]),
+    ]
+    calls = [
+        (name, target, *_paired_us([getattr(ik, meth), getattr(py, meth)], args_list))
+        for name, target, meth, args_list in paired
+    ]
+    numeric = [
         (
             "solve_numeric(ARMAR, pose), q0 = q + N(0, 0.1²)",
-            "",
             _median_us(
                 lambda T, q0: pl.ik.solve_numeric(arm, T, q0, closed_form=False),
                 [(Ts[i], noisy[i]) for i in range(n)],
@@ -176,7 +222,6 @@ def main(argv=None) -> None:
         ),
         (
             "solve_numeric(HOAP-2, position), q0 = q + N(0, 0.1²)",
-            "",
             _median_us(
                 lambda p, q0: pl.ik.solve_numeric(hoap, p, q0),
                 [(hoap.position(Qh[i]), Qh0[i]) for i in range(n)],
@@ -185,7 +230,7 @@ def main(argv=None) -> None:
     ]
 
     Qb = np.random.default_rng(args.seed + 2).uniform(arm.lower, arm.upper, size=(args.batch, 7))
-    t_fk, t_ik = np.inf, np.inf
+    t_fk, t_ik, t_py = np.inf, np.inf, np.inf
     for _ in range(3):
         t = time.perf_counter()
         Tb = arm.fk_batch(Qb)
@@ -193,6 +238,9 @@ def main(argv=None) -> None:
         t = time.perf_counter()
         qb, okb = ik.solve_batch(Tb, Qb[:, 0])
         t_ik = min(t_ik, time.perf_counter() - t)
+        t = time.perf_counter()
+        py.solve_batch(Tb, Qb[:, 0])
+        t_py = min(t_py, time.perf_counter() - t)
     batch_exact = float(np.max(np.abs(arm.fk_batch(qb[okb]) - np.repeat(Tb, 2, axis=0)[okb.ravel()])))
 
     rows = _success_rows(arm, Ts, seeds, args.accept, args.seed)
@@ -200,14 +248,18 @@ def main(argv=None) -> None:
     print(
         f"### planner.ik benchmark (ARMAR, {platform.machine()}, {os.cpu_count()} cores, seed {args.seed})\n"
     )
-    print("| call | median | target |")
-    print("|---|---:|---|")
-    for name, target, us in calls:
-        print(f"| `{name}` | {us:,.1f} µs | {target} |")
+    print(f"compiled θ1 search in use: {ik.compiled}\n")
+    print("| call | median, compiled | median, Python | Python / compiled | target |")
+    print("|---|---:|---:|---:|---|")
+    for name, target, us, us_py in calls:
+        print(f"| `{name}` | {us:,.1f} µs | {us_py:,.1f} µs | {us_py / us:.1f} | {target} |")
+    for name, us in numeric:
+        print(f"| `{name}` | {us:,.1f} µs | | | |")
     print()
     print(f"| batch of {args.batch:,} poses | time (best of 3) | poses/s |")
     print("|---|---:|---:|")
     print(f"| `ArmarIK.solve_batch` (both branches) | {1e3 * t_ik:.1f} ms | {args.batch / t_ik:,.0f} |")
+    print(f"| the same, Python implementation | {1e3 * t_py:.1f} ms | {args.batch / t_py:,.0f} |")
     print(
         f"| `arm.fk_batch` (NumPy FK, same configurations) | {1e3 * t_fk:.1f} ms | {args.batch / t_fk:,.0f} |"
     )
@@ -215,6 +267,13 @@ def main(argv=None) -> None:
         f"\nsolve_batch / fk_batch time: {t_ik / t_fk:.2f} (target ≤ 2, and ≥ 1 M poses/s); "
         f"largest FK error of the {int(okb.sum()):,} batch solutions: {batch_exact:.1e}\n"
     )
+    if args.dense:
+        missed, extra = _dense_check(arm, ik, args.dense, args.seed + 3)
+        print(
+            f"Dense check of the intervals on {args.dense:,} random poses (× 2 branches) against a "
+            f"200,001-point θ1 scan: {missed} branches miss a feasible scan point, {extra} hold an "
+            "infeasible one (beyond 1e-9 rad of an end).\n"
+        )
     print(
         f"| solver, {args.poses:,} poses from random in-limit configurations, random in-limit seed "
         f"| success (within limits, ‖ΔT‖∞ ≤ {args.accept:g}) | median | mean |"

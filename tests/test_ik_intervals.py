@@ -66,7 +66,7 @@ def test_intervals_match_dense_scan(arm, ik, seed):
 def test_intervals_near_the_stretched_arm(arm, compiled):
     # θ4 = 1.8 mrad: θ3 and θ5 turn by ~0.6 rad per grid cell; θ5 dips out of its range for
     # 0.3 mrad inside a cell whose other end θ3 already violates (found by a dense check of
-    # 2,500 random poses; the grid is now subdivided where a margin changes fast)
+    # random poses; the grid is now subdivided where a margin changes fast)
     q = np.array([-1.275090007330777, 1.207846188977364, -0.5853283431090897, 0.001787005208714307,
                   3.2720080402435805, -0.4030625233777928, -0.166118900766121])  # fmt: skip
     ik = pl.ik.ArmarIK(arm, compiled=compiled)
