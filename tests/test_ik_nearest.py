@@ -154,16 +154,12 @@ def test_follow_smooth_path(arm, ik):
         np.testing.assert_allclose(tr.t, np.arange(80) * 0.02)
         assert np.max(np.abs(arm.fk_batch(tr.q) - Ts)) < 1e-10
         assert np.all(tr.q >= arm.lower) and np.all(tr.q <= arm.upper)
-        steps = np.linalg.norm(np.diff(tr.q, axis=0), axis=1)
-        jumps = {j["index"] for j in tr.info["jumps"]}
-        # the path's own step: the joint-space step of the generating configurations
-        own = np.linalg.norm(qb - qa) * np.max(np.diff(3 * s[:, 0] ** 2 - 2 * s[:, 0] ** 3))
-        free = [k for k in range(len(steps)) if k + 1 not in jumps]
-        assert np.max(steps[free]) < 10 * own
-        sig = tr.extras["sigma"][:, 0]
-        flips = {k + 1 for k in np.flatnonzero(np.diff(sig) != 0)}
-        assert flips <= jumps  # every branch change is reported
-    assert ik.follow(Ts, humanlike=False).info["jumps"] == []
+        assert tr.info["jumps"] == []
+        if not humanlike:  # the nearest to the previous sample moves with the path's own step (the
+            # human-like one rides a fast interval end and the reach boundary: tests/test_ik_follow.py)
+            steps = np.linalg.norm(np.diff(tr.q, axis=0), axis=1)
+            own = np.linalg.norm(qb - qa) * np.max(np.diff(3 * s[:, 0] ** 2 - 2 * s[:, 0] ** 3))
+            assert np.max(steps) < 10 * own
 
 
 def test_follow_from_q0_and_errors(arm, ik):

@@ -5,18 +5,42 @@ For hand poses T_0 … T_{N−1} (an object trajectory), sample i gets the exact
     q_i = argmin_q ‖q − q_{i−1}‖² + μ Σ_{j≤4} (q_j − h_{i,j})²    subject to  K(q) = T_i, limits,
 
 with h_i the Soechting & Flanders posture of T_i (μ = ``pull``, 0 when
-``humanlike=False``), searched on the branch σ and within the θ1 interval the previous
-sample lies in: continuity, no branch flip, a slow drift towards the human-like posture.
-The sum of the two squares is one weighted distance to the blend
+``humanlike=False``), searched within the θ1 interval (of one branch σ) that continues
+the one the previous sample lies in: continuity, and a slow drift towards the
+human-like posture. The sum of the two squares is one weighted distance to the blend
 c = (q_{i−1} + μ h_i) / (1 + μ) with weights 1 + μ (joints 1–4) and 1 (joints 5–7), so
-each sample is one :meth:`ArmarIK.nearest`-type 1-D minimization. When the previous
-interval has closed (the limits cut the path of the redundancy), the trajectory jumps
-to the globally nearest solution and says so in ``info["jumps"]``.
+each sample is one :meth:`ArmarIK.nearest`-type 1-D minimization.
+
+Continuation is decided by the solution, not by θ1 alone (issue 3: a sample riding a
+joint limit sits at an interval end, which moves with the pose, and the two branches
+meet at the reach boundary). The path's own step from (q, T_a) to T_b is
+
+    δ = min ‖Δq‖  subject to  J(q) Δq = e,  lower ≤ q + Δq ≤ upper    [rad],
+    e = (p_b − p_a [m], log(R_b R_aᵀ) [rad]),
+
+the least joint step that moves the hand from T_a to T_b to first order within the
+limits (J the 6×7 Jacobian, linear rows first, world-aligned; see :func:`_own_step`).
+
+* If θ1_{i−1} lies in an interval of branch σ_{i−1} at T_i, that interval continues
+  (the solution at fixed θ1 moves with the pose, the interval is connected).
+* Otherwise the solution is tracked along the pose segment T_{i−1} → T_i (position
+  linear, rotation geodesic) in sub-steps, halved until δ ≤ 0.01 rad: a sub-step from
+  the tracked q_c continues with the solution nearest to q_c in the interval holding
+  θ1_c (branch σ_c), else with the solution nearest to q_c on branch σ_c, else on the
+  other branch, if that one is within r = 5 δ + 10⁻⁶ rad of q_c (|Δθ1| ≤ ‖Δq‖: only
+  intervals meeting |θ1 − θ1_c| ≤ r can hold it). A branch change there is the reach
+  boundary, where the two branches coincide: no jump. The interval holding the tracked
+  solution at T_i continues.
+* A sub-step of 2⁻¹² of the sample step that still finds no such solution means none
+  is near the previous one — the limits cut the path of the redundancy — and the
+  sample jumps to the solution nearest to c over every interval and branch, recorded
+  in ``info["jumps"]``. A discontinuity smaller than r (≤ 0.05 rad) counts as a step.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from planner._checks import as_matrix
 from planner.errors import InvalidInput, Unreachable
@@ -25,9 +49,14 @@ from planner.trajectory import Trajectory
 __all__ = ["follow", "HUMANLIKE_WEIGHTS"]
 
 HUMANLIKE_WEIGHTS = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
-# rad: an interval of the same branch whose closest point is this near the previous θ1
-# continues it (interval ends move with the pose); farther is a jump across a gap
-_CONTINUE_GAP = 0.05
+# a continuation may move the joints up to this many times the path's own step δ ...
+_STEP_FACTOR = 5.0
+# ... plus this many rad (repeated poses: δ_i = 0, the solution moves by rounding only)
+_STEP_FLOOR = 1e-6
+_MAX_OWN_STEP = 0.01  # rad: a tracked pose step is halved until its δ is at most this ...
+_CAP_FRACTION = 2.0**-6  # ... or it is this fraction of the sample step (δ ∝ 1/σ_min near singular J)
+_MIN_FRACTION = 2.0**-12  # a tracked pose step this small that finds no solution is a jump
+_RANK_TOL = 1e-9  # σ_min / σ_max below this: J is singular, no null vector
 
 
 def follow(ik, Ts, *, q0=None, humanlike: bool = True, pull: float = 0.1, dt: float = 0.01) -> Trajectory:
@@ -52,10 +81,12 @@ def follow(ik, Ts, *, q0=None, humanlike: bool = True, pull: float = 0.1, dt: fl
     Returns
     -------
     Trajectory
-        q (N, 7) exact at every sample; ``info["jumps"]`` lists the samples where the
-        solution had to leave its θ1 interval or branch (index, θ1 before and after,
-        σ before and after); ``extras["sigma"]`` (N, 1) is the branch of every sample
-        and, with ``humanlike``, ``extras["wrist_miss"]`` (N, 1) the model's wrist miss [m].
+        q (N, 7) exact at every sample; ``info["jumps"]`` lists the samples where no
+        solution near the previous one is left (the rule in the module docstring) and
+        the trajectory leaves its θ1 interval: index, θ1 before and after, σ before and
+        after, the joint step [rad] and the reason; ``extras["sigma"]`` (N, 1) is the branch of
+        every sample and, with ``humanlike``, ``extras["wrist_miss"]`` (N, 1) the model's
+        wrist miss [m].
 
     Raises
     ------
@@ -97,11 +128,9 @@ def follow(ik, Ts, *, q0=None, humanlike: bool = True, pull: float = 0.1, dt: fl
             q[0], s_prev, th_prev = ik._nearest_in(sc, T, ref, w0)
         else:
             ref = (q[i - 1] + mu * HUMANLIKE_WEIGHTS * h) / wts
-            ivs = sc.branch_intervals[s_prev]
-            gaps = [max(iv[0] - th_prev, th_prev - iv[1], 0.0) for iv in ivs]
-            if gaps and min(gaps) <= _CONTINUE_GAP:
-                iv = ivs[int(np.argmin(gaps))]
-                q[i], s_new, th_new = ik._nearest_in(sc, T, ref, wts, restrict=(s_prev, iv[0], iv[1]))
+            restrict = _continuation(ik, sc, T, poses[i - 1], q[i - 1], s_prev, th_prev)
+            if restrict is not None:
+                q[i], s_new, th_new = ik._nearest_in(sc, T, ref, wts, restrict=restrict)
             else:
                 q[i], s_new, th_new = ik._nearest_in(sc, T, ref, wts)
                 jumps.append(
@@ -112,7 +141,7 @@ def follow(ik, Ts, *, q0=None, humanlike: bool = True, pull: float = 0.1, dt: fl
                         "sigma_before": 1 if s_prev == 0 else -1,
                         "sigma_after": 1 if s_new == 0 else -1,
                         "step": float(np.linalg.norm(q[i] - q[i - 1])),
-                        "reason": "the feasible theta1 interval of the previous sample closed",
+                        "reason": "no solution near the previous sample: its feasible theta1 interval closed",
                     }
                 )
             s_prev, th_prev = s_new, th_new
@@ -122,3 +151,93 @@ def follow(ik, Ts, *, q0=None, humanlike: bool = True, pull: float = 0.1, dt: fl
         extras["wrist_miss"] = miss
     info = {"method": "ArmarIK.follow", "humanlike": bool(humanlike), "pull": mu, "jumps": jumps}
     return Trajectory(np.arange(n) * dt, q, arm=ik.arm, info=info, extras=extras)
+
+
+def _continuation(ik, sc, T, T_prev, q_prev, s_prev: int, th_prev: float):
+    """The ``restrict`` = (s, lo, hi) of the interval of pose T (its scan ``sc``) that
+    continues the previous sample's, or None when the solution cannot be tracked there
+    (rule in the module docstring)."""
+    for lo, hi in sc.branch_intervals[s_prev]:
+        if lo <= th_prev <= hi:
+            return s_prev, th_prev, th_prev
+    rv = Rotation.from_matrix(T[:3, :3] @ T_prev[:3, :3].T).as_rotvec()
+    u, h = 0.0, 1.0
+    q_c, s_c, th_c, T_c = q_prev, s_prev, th_prev, T_prev
+    while u < 1.0:
+        h = min(h, 1.0 - u)
+        if u + h >= 1.0:
+            T_n = T
+        else:
+            T_n = np.eye(4)
+            T_n[:3, :3] = Rotation.from_rotvec((u + h) * rv).as_matrix() @ T_prev[:3, :3]
+            T_n[:3, 3] = T_prev[:3, 3] + (u + h) * (T[:3, 3] - T_prev[:3, 3])
+        delta = _own_step(ik, q_c, T_c, T_n)
+        found = None
+        if delta <= _MAX_OWN_STEP or h <= _CAP_FRACTION:
+            sc_n = sc if T_n is T else ik.scan(T_n)
+            found = _witness(ik, sc_n, T_n, q_c, s_c, th_c, _STEP_FACTOR * delta + _STEP_FLOOR)
+        if found is None:
+            if h <= _MIN_FRACTION:
+                return None
+            h *= 0.5
+            continue
+        (q_c, s_c, th_c), T_c = found, T_n
+        u += h
+        h *= 2.0
+    return s_c, th_c, th_c
+
+
+def _witness(ik, sc, T, q_c, s_c: int, th_c: float, r: float):
+    """(q, s, θ1): the solution of T continuing q_c (branch index s_c, θ1 = th_c): the
+    nearest to q_c in the interval of branch s_c holding th_c, else the nearest to q_c
+    within r [rad] on branch s_c, then on the other branch; None when there is none."""
+    ones = np.ones(7)
+    for lo, hi in sc.branch_intervals[s_c]:
+        if lo <= th_c <= hi:
+            return ik._nearest_in(sc, T, q_c, ones, restrict=(s_c, th_c, th_c))
+    for s in (s_c, 1 - s_c):
+        if any(lo <= th_c + r and hi >= th_c - r for lo, hi in sc.branch_intervals[s]):
+            found = ik._nearest_in(sc, T, q_c, ones, restrict=(s, th_c - r, th_c + r))
+            if np.linalg.norm(found[0] - q_c) <= r:
+                return found
+    return None
+
+
+def _own_step(ik, q, T_prev, T) -> float:
+    """δ = min ‖Δq‖ [rad] subject to J(q) Δq = e and lower ≤ q + Δq ≤ upper: the least
+    joint step that moves the hand from T_prev to T to first order without leaving the
+    limits, e = (p − p_prev [m], log(R R_prevᵀ) [rad]), J = ik.arm.jacobian(q) (6, 7),
+    linear rows first, world-aligned; q (7,) within the limits.
+
+    With J of rank 6, Δq = J⁺e + z n (n the unit null vector, J⁺e ⟂ n) and every limit
+    bounds the scalar z; the z in those bounds nearest to 0 gives δ. When the bounds
+    contradict each other (no first-order step stays within the limits: two limits
+    meet), z minimizes the worst violation max_j dist(Δq_j, [lower_j − q_j, upper_j − q_j])
+    (bisection); when J is singular (σ_min ≤ 10⁻⁹ σ_max), δ = ‖J⁺e‖.
+    """
+    e = np.empty(6)
+    e[:3] = T[:3, 3] - T_prev[:3, 3]
+    e[3:] = Rotation.from_matrix(T[:3, :3] @ T_prev[:3, :3].T).as_rotvec()
+    J = ik.arm._jacobian(q)
+    U, S, Vt = np.linalg.svd(J)
+    if S[-1] <= _RANK_TOL * S[0]:
+        return float(np.linalg.norm(np.linalg.lstsq(J, e, rcond=None)[0]))
+    dq = Vt[:6].T @ ((U.T @ e) / S)
+    nv = Vt[6]
+    lo, hi = np.minimum(ik.lower - q, 0.0) - dq, np.maximum(ik.upper - q, 0.0) - dq  # z·n_j ∈ [lo_j, hi_j]
+    z_lo, z_hi = -np.inf, np.inf
+    for j in range(7):
+        if nv[j] > 0.0:
+            z_lo, z_hi = max(z_lo, lo[j] / nv[j]), min(z_hi, hi[j] / nv[j])
+        elif nv[j] < 0.0:
+            z_lo, z_hi = max(z_lo, hi[j] / nv[j]), min(z_hi, lo[j] / nv[j])
+    if z_lo <= z_hi:
+        return float(np.linalg.norm(dq + min(max(0.0, z_lo), z_hi) * nv))
+    a, b = z_hi, z_lo  # contradicting bounds: the z of least worst violation in between
+    for _ in range(60):
+        z = 0.5 * (a + b)
+        viol = np.maximum(lo - z * nv, 0.0)  # below: grows as z n_j falls
+        over = np.maximum(z * nv - hi, 0.0)
+        below_worse = np.max(np.where(nv > 0, viol, over)) > np.max(np.where(nv > 0, over, viol))
+        a, b = (z, b) if below_worse else (a, z)
+    return float(np.linalg.norm(dq + 0.5 * (a + b) * nv))

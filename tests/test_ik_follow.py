@@ -1,0 +1,256 @@
+"""ArmarIK.follow on paths that ride a joint limit, cross the reach boundary or really jump (issue 3).
+
+Independent truths: FK round trips, ik.intervals, dense ik.solve_batch scans of θ1, chains
+of the global ik.nearest along densely interpolated poses (continuity certificates), and
+a QP solver for the first-order joint step.
+"""
+
+import numpy as np
+import pytest
+import qpsolvers
+from scipy.spatial.transform import Rotation
+
+import planner as pl
+from planner.ik.follow import _own_step
+
+# the issue's hint: the human-like solution of this pose has θ6 at −45° and θ1 at an interval end
+Q_HINT = np.radians([20, 40, -60, 90, 120, 0, 0])
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return pl.robots.armar7()
+
+
+@pytest.fixture(scope="module")
+def ik(arm):
+    return pl.ik.ArmarIK(arm)
+
+
+def _line(T0, d, w, n):
+    """n poses: T0 translated by s·d [m] and turned by the world rotation vector s·w [rad], s ∈ [0, 1]."""
+    s = np.linspace(0.0, 1.0, n)
+    Ts = np.repeat(T0[None], n, axis=0)
+    Ts[:, :3, 3] += s[:, None] * np.asarray(d)
+    Ts[:, :3, :3] = Rotation.from_rotvec(s[:, None] * np.asarray(w)).as_matrix() @ T0[:3, :3]
+    return Ts
+
+
+def _between(Ta, Tb, m):
+    """m poses strictly after Ta up to Tb: position linear, rotation geodesic."""
+    rv = Rotation.from_matrix(Tb[:3, :3] @ Ta[:3, :3].T).as_rotvec()
+    out = np.repeat(np.eye(4)[None], m, axis=0)
+    for k, u in enumerate(np.arange(1, m + 1) / m):
+        out[k, :3, :3] = Rotation.from_rotvec(u * rv).as_matrix() @ Ta[:3, :3]
+        out[k, :3, 3] = Ta[:3, 3] + u * (Tb[:3, 3] - Ta[:3, 3])
+    return out
+
+
+def _branch(ik, T, q):
+    """Branch σ (+1/−1) of the solution q of T, by the batch closed form at θ1 = q[0]."""
+    qs, ok = ik.solve_batch(T[None], [q[0]])
+    d = np.where(ok[0], np.linalg.norm(qs[0] - q, axis=1), np.inf)
+    assert d.min() < 1e-8
+    return 1 if int(np.argmin(d)) == 0 else -1
+
+
+def _same_interval(ik, T, qa, qb):
+    """qa and qb solve T on the same branch within one θ1 interval (ik.intervals)."""
+    s = _branch(ik, T, qa)
+    if _branch(ik, T, qb) != s:
+        return False
+    return any(
+        lo - 1e-9 <= min(qa[0], qb[0]) and max(qa[0], qb[0]) <= hi + 1e-9
+        for lo, hi in ik.intervals(T, branch=s)
+    )
+
+
+def _continuous(ik, Ta, Tb, qa, qb, m=12):
+    """Certificate that qb continues qa: the global nearest solution, tracked from qa along m
+    interpolated poses, moves by no single step larger than half of its whole way and ends in
+    qb's θ1 interval (a connected piece of the solutions of Tb)."""
+    chain = [qa]
+    for T in _between(Ta, Tb, m):
+        chain.append(ik.nearest(T, chain[-1]))
+    steps = np.linalg.norm(np.diff(chain, axis=0), axis=1)
+    return steps.max() <= 0.5 * steps.sum() + 1e-9 and _same_interval(ik, Tb, chain[-1], qb)
+
+
+def _nearest_dense(ik, T, q, n=40001):
+    """min ‖q' − q‖ over the solutions q' of T at n evenly spaced θ1 (both branches, brute force)."""
+    th = np.linspace(ik.lower[0], ik.upper[0], n)
+    qs, ok = ik.solve_batch(np.broadcast_to(T, (n, 4, 4)), th)
+    return float(np.where(ok, np.linalg.norm(qs - q, axis=-1), np.inf).min())
+
+
+def _check_exact(arm, tr, Ts):
+    assert np.max(np.abs(arm.fk_batch(tr.q) - Ts)) <= 1e-10
+    assert np.all(tr.q >= arm.lower) and np.all(tr.q <= arm.upper)
+
+
+def _hand_steps(Ts):
+    """Per-sample hand step: translation [m] and rotation angle [rad]."""
+    dp = np.linalg.norm(np.diff(Ts[:, :3, 3], axis=0), axis=1)
+    rel = np.einsum("nij,nkj->nik", Ts[1:, :3, :3], Ts[:-1, :3, :3])
+    return dp, np.linalg.norm(Rotation.from_matrix(rel).as_rotvec(), axis=1)
+
+
+def test_hint_pose_rides_theta6_limit_at_an_interval_end(arm, ik):
+    T = arm.fk(Q_HINT)
+    qh = ik.humanlike(T)
+    assert qh[5] == pytest.approx(arm.lower[5], abs=1e-9)
+    ends = [e for iv in ik.intervals(T, branch=_branch(ik, T, qh)) for e in iv]
+    assert min(abs(e - qh[0]) for e in ends) < 1e-9
+
+
+@pytest.mark.parametrize(
+    ("d", "w", "n"),
+    [
+        ([0.0, 0.06, 0.0], [0.0, 0.0, 0.0], 6),  # the old code reported a jump at every sample
+        ([0.0, 0.06, 0.0], [-0.2, 0.0, 0.0], 6),
+        ([0.0, 0.06, 0.0], [0.0, 0.0, 0.2], 6),
+        ([0.06, 0.0, 0.0], [0.0, 0.0, 0.2], 6),
+        ([0.0, 0.06, 0.0], [0.0, 0.0, 0.2], 31),
+    ],
+)
+def test_limit_riding_line_has_no_jump(arm, ik, d, w, n):
+    Ts = _line(arm.fk(Q_HINT), d, w, n)
+    tr = ik.follow(Ts)
+    _check_exact(arm, tr, Ts)
+    assert tr.info["jumps"] == []
+    # the path really rides θ6's lower limit
+    assert np.sum(np.abs(tr.q[:, 5] - arm.lower[5]) < 1e-9) >= n // 2
+    # joint steps bounded by the hand path's step: ≤ 20 rad per metre plus 2 rad per rad
+    dp, dphi = _hand_steps(Ts)
+    steps = np.linalg.norm(np.diff(tr.q, axis=0), axis=1)
+    assert np.all(steps <= 20.0 * dp + 2.0 * dphi)
+    for k in range(0, n - 1, max(1, (n - 1) // 5)):
+        assert _continuous(ik, Ts[k], Ts[k + 1], tr.q[k], tr.q[k + 1])
+
+
+def _random_limit_paths(arm, ik, seed, count):
+    """Straight 3 cm lines with a 0.1 rad turn, from random in-limit configurations whose
+    human-like solution has θ6 or θ7 on a limit, 30 samples each."""
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < count:
+        q = rng.uniform(arm.lower, arm.upper)
+        d, w = rng.normal(size=3), rng.normal(size=3)
+        if q[3] < 0.2:
+            continue
+        T = arm.fk(q)
+        qh = ik.humanlike(T)
+        if not np.any(np.minimum(qh[5:] - arm.lower[5:], arm.upper[5:] - qh[5:]) < 1e-9):
+            continue
+        Ts = _line(T, 0.03 * d / np.linalg.norm(d), 0.1 * w / np.linalg.norm(w), 30)
+        if all(ik.intervals(T) for T in Ts):
+            out.append(Ts)
+    return out
+
+
+def test_random_limit_paths_report_exactly_the_real_jumps(arm, ik):
+    for Ts in _random_limit_paths(arm, ik, seed=3, count=40):
+        tr = ik.follow(Ts)
+        _check_exact(arm, tr, Ts)
+        jumps = {j["index"] for j in tr.info["jumps"]}
+        steps = np.linalg.norm(np.diff(tr.q, axis=0), axis=1)
+        for k in range(1, len(Ts)):
+            if k in jumps:  # no solution near the previous sample (dense scan)
+                assert _nearest_dense(ik, Ts[k], tr.q[k - 1]) > 0.05
+            elif steps[k - 1] > 2.0 * np.median(steps):  # the big steps are continuous
+                assert _continuous(ik, Ts[k - 1], Ts[k], tr.q[k - 1], tr.q[k])
+
+
+def test_reach_boundary_branch_change_is_no_jump(arm, ik):
+    # θ6 at −45°: the solution sits where the two branches meet; σ flips continuously
+    T0 = arm.fk(np.array([-0.1486, -0.4641, -2.7095, 0.2388, 4.2713, -0.7604, 0.3667]))
+    Ts = _line(T0, [0.0059, 0.0275, 0.0105], [-0.0842, 0.0078, -0.0534], 30)
+    tr = ik.follow(Ts)
+    _check_exact(arm, tr, Ts)
+    assert tr.info["jumps"] == []
+    sig = tr.extras["sigma"][:, 0]
+    flips = np.flatnonzero(np.diff(sig) != 0) + 1
+    assert flips.size >= 1
+    dp, dphi = _hand_steps(Ts)
+    for k in flips:
+        assert np.linalg.norm(tr.q[k] - tr.q[k - 1]) <= 20.0 * dp[k - 1] + 2.0 * dphi[k - 1]
+        assert _continuous(ik, Ts[k - 1], Ts[k], tr.q[k - 1], tr.q[k])
+        # both branches exist at θ1_{k−1} within a few mrad: the reach boundary
+        th = tr.q[k - 1, 0] + np.linspace(-5e-3, 5e-3, 2001)
+        _, ok = ik.solve_batch(np.broadcast_to(Ts[k - 1], (th.size, 4, 4)), th)
+        assert ok[:, 0].any() and ok[:, 1].any()
+
+
+def test_closing_interval_is_reported_at_its_sample(arm, ik):
+    # the previous sample's θ1 interval (σ = +1, ~1 mrad wide) vanishes between samples 8 and 9
+    T0 = arm.fk(np.array([0.3867, -0.0048, -3.8078, 2.1083, 0.3157, 0.5146, 0.4913]))
+    Ts = _line(T0, [0.0169, -0.0146, 0.02], [0.0806, -0.059, -0.0041], 30)
+    tr = ik.follow(Ts)
+    _check_exact(arm, tr, Ts)
+    assert [j["index"] for j in tr.info["jumps"]] == [9]
+    j = tr.info["jumps"][0]
+    q8, q9 = tr.q[8], tr.q[9]
+    s8 = _branch(ik, Ts[8], q8)
+    # independently: at T_8 the sample lies in a narrow interval of its branch; at T_9 no
+    # interval of that branch comes near θ1_8 and no solution at all is near q_8
+    width = [hi - lo for lo, hi in ik.intervals(Ts[8], branch=s8) if lo - 1e-9 <= q8[0] <= hi + 1e-9]
+    assert len(width) == 1 and width[0] < 0.01
+    assert all(lo > q8[0] + 0.1 or hi < q8[0] - 0.1 for lo, hi in ik.intervals(Ts[9], branch=s8))
+    assert _nearest_dense(ik, Ts[9], q8) > 1.0
+    assert not _continuous(ik, Ts[8], Ts[9], q8, q9)  # the certificate sees the jump, too
+    assert j["theta1_before"] == pytest.approx(q8[0], abs=1e-12)
+    assert j["theta1_after"] == pytest.approx(q9[0], abs=1e-12)
+    assert j["sigma_before"] == s8 and j["sigma_after"] == _branch(ik, Ts[9], q9)
+    assert j["step"] == pytest.approx(np.linalg.norm(q9 - q8), rel=1e-12)
+    # before the jump every step is continuous
+    for k in (1, 4, 8):
+        assert _continuous(ik, Ts[k - 1], Ts[k], tr.q[k - 1], tr.q[k])
+
+
+def _qp_step(arm, q, e):
+    """min ‖Δq‖² s.t. J Δq = e, lower ≤ q + Δq ≤ upper by a QP solver (None if infeasible)."""
+    J = arm.jacobian(q)
+    return qpsolvers.solve_qp(
+        np.eye(7), np.zeros(7), A=J, b=e, lb=arm.lower - q, ub=arm.upper - q, solver="quadprog"
+    )
+
+
+def test_own_step_is_the_least_first_order_step_within_the_limits(arm, ik):
+    rng = np.random.default_rng(7)
+    checked = 0
+    for _ in range(60):
+        q = rng.uniform(arm.lower, arm.upper)
+        at = rng.random(7) < 0.3  # put some joints on a limit
+        q[at] = np.where(rng.random(at.sum()) < 0.5, arm.lower[at], arm.upper[at])
+        if q[3] < 0.2:
+            continue
+        Ta = arm.fk(q)
+        e = rng.normal(size=6) * 0.01
+        Tb = np.eye(4)
+        Tb[:3, 3] = Ta[:3, 3] + e[:3]
+        Tb[:3, :3] = Rotation.from_rotvec(e[3:]).as_matrix() @ Ta[:3, :3]
+        dq = _qp_step(arm, q, e)
+        if dq is None:
+            continue
+        assert _own_step(ik, q, Ta, Tb) == pytest.approx(np.linalg.norm(dq), rel=1e-7, abs=1e-12)
+        checked += 1
+    assert checked >= 20
+
+
+def test_humanlike_smooth_path_rides_a_fast_interval_end_continuously(arm, ik):
+    # tests/test_ik_nearest.py::test_follow_smooth_path: the pull puts θ1 at an interval end
+    # that moves ~0.08 rad per sample (θ5 at 0°, then θ6 at −45°) and across the reach
+    # boundary (σ flips); the old code called those samples jumps
+    qa = np.array([0.2, 0.5, -0.5, 1.0, 1.5, 0.1, 0.1])
+    qb = np.array([-0.3, 0.3, -1.0, 1.4, 2.0, -0.2, 0.2])
+    s = np.linspace(0, 1, 80)[:, None]
+    Ts = arm.fk_batch(qa + (qb - qa) * (3 * s**2 - 2 * s**3))
+    tr = ik.follow(Ts, dt=0.02)
+    _check_exact(arm, tr, Ts)
+    assert tr.info["jumps"] == []
+    steps = np.linalg.norm(np.diff(tr.q, axis=0), axis=1)
+    flips = np.flatnonzero(np.diff(tr.extras["sigma"][:, 0]) != 0) + 1
+    big = np.flatnonzero(steps > 4.0 * np.median(steps)) + 1
+    assert big.size >= 1 and flips.size >= 1
+    for k in sorted(set(big) | set(flips)):
+        assert _continuous(ik, Ts[k - 1], Ts[k], tr.q[k - 1], tr.q[k])
