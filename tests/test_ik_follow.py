@@ -47,33 +47,49 @@ def _between(Ta, Tb, m):
 
 
 def _branch(ik, T, q):
-    """Branch σ (+1/−1) of the solution q of T, by the batch closed form at θ1 = q[0]."""
+    """Branch σ (+1/−1) of the solution q of T, by the batch closed form at θ1 = q[0] (at the
+    reach boundary both branches are within ~1e-7 rad of q)."""
     qs, ok = ik.solve_batch(T[None], [q[0]])
     d = np.where(ok[0], np.linalg.norm(qs[0] - q, axis=1), np.inf)
-    assert d.min() < 1e-8
+    assert d.min() < 1e-6
     return 1 if int(np.argmin(d)) == 0 else -1
 
 
-def _same_interval(ik, T, qa, qb):
-    """qa and qb solve T on the same branch within one θ1 interval (ik.intervals)."""
-    s = _branch(ik, T, qa)
-    if _branch(ik, T, qb) != s:
-        return False
-    return any(
-        lo - 1e-9 <= min(qa[0], qb[0]) and max(qa[0], qb[0]) <= hi + 1e-9
-        for lo, hi in ik.intervals(T, branch=s)
-    )
+def _piece(ik, T, q):
+    """The connected piece of the solutions of T holding q: its (σ, lo, hi) intervals (ik.intervals),
+    an interval of one branch joined to one of the other where they share an end at which the two
+    branches' solutions coincide (the reach boundary)."""
+    ivs = [(sg, lo, hi) for sg in (1, -1) for lo, hi in ik.intervals(T, branch=sg)]
+    s, th = _branch(ik, T, q), q[0]
+    todo = [iv for iv in ivs if iv[0] == s and iv[1] - 1e-9 <= th <= iv[2] + 1e-9]
+    piece = set()
+    while todo:
+        iv = todo.pop()
+        piece.add(iv)
+        for other in ivs:
+            shared = [e for e in iv[1:] if other[0] != iv[0] and min(abs(e - f) for f in other[1:]) < 1e-9]
+            for e in shared:
+                qs, ok = ik.solve_batch(T[None], [e])
+                if ok[0].all() and np.linalg.norm(qs[0, 0] - qs[0, 1]) < 1e-5 and other not in piece:
+                    todo.append(other)
+    return piece
 
 
-def _continuous(ik, Ta, Tb, qa, qb, m=12):
+def _continuous(ik, Ta, Tb, qa, qb, m=12, depth=3):
     """Certificate that qb continues qa: the global nearest solution, tracked from qa along m
-    interpolated poses, moves by no single step larger than half of its whole way and ends in
-    qb's θ1 interval (a connected piece of the solutions of Tb)."""
+    interpolated poses, ends in qb's connected piece of the solutions of Tb, and every step of
+    it above 0.02 rad is certified the same way on its own sub-segment (``depth`` levels: a
+    √-fast start of a limit ride shrinks, a jump does not)."""
+    poses = np.concatenate([Ta[None], _between(Ta, Tb, m)])
     chain = [qa]
-    for T in _between(Ta, Tb, m):
+    for T in poses[1:]:
         chain.append(ik.nearest(T, chain[-1]))
-    steps = np.linalg.norm(np.diff(chain, axis=0), axis=1)
-    return steps.max() <= 0.5 * steps.sum() + 1e-9 and _same_interval(ik, Tb, chain[-1], qb)
+    if not _piece(ik, Tb, chain[-1]) & _piece(ik, Tb, qb):
+        return False
+    for k in np.flatnonzero(np.linalg.norm(np.diff(chain, axis=0), axis=1) > 0.02):
+        if depth == 0 or not _continuous(ik, poses[k], poses[k + 1], chain[k], chain[k + 1], m, depth - 1):
+            return False
+    return True
 
 
 def _nearest_dense(ik, T, q, n=40001):

@@ -21,12 +21,13 @@ meet at the reach boundary). The path's own step from (q, T_a) to T_b is
 the least joint step that moves the hand from T_a to T_b to first order within the
 limits (J the 6×7 Jacobian, linear rows first, world-aligned; see :func:`_own_step`).
 
-* If θ1_{i−1} lies in an interval of branch σ_{i−1} at T_i, that interval continues
-  (the solution at fixed θ1 moves with the pose, the interval is connected).
+* If θ1_{i−1} lies in an interval of branch σ_{i−1} at T_i and the solution there at
+  θ1 = θ1_{i−1} is within r = 5 δ + 10⁻⁶ rad of q_{i−1}, that interval continues (the
+  interval is connected). The distance matters: where θ2 = ±90° ends an interval, the
+  solution at fixed θ1 can move by radians (θ3, θ5) on the other side.
 * Otherwise the solution is tracked along the pose segment T_{i−1} → T_i (position
   linear, rotation geodesic) in sub-steps, halved until δ ≤ 0.01 rad: a sub-step from
-  the tracked q_c continues with the solution nearest to q_c in the interval holding
-  θ1_c (branch σ_c), else with the solution nearest to q_c on branch σ_c, else on the
+  the tracked q_c continues with the solution nearest to q_c on branch σ_c, else on the
   other branch, if that one is within r = 5 δ + 10⁻⁶ rad of q_c (|Δθ1| ≤ ‖Δq‖: only
   intervals meeting |θ1 − θ1_c| ≤ r can hold it). A branch change there is the reach
   boundary, where the two branches coincide: no jump. The interval holding the tracked
@@ -56,6 +57,7 @@ _STEP_FLOOR = 1e-6
 _MAX_OWN_STEP = 0.01  # rad: a tracked pose step is halved until its δ is at most this ...
 _CAP_FRACTION = 2.0**-6  # ... or it is this fraction of the sample step (δ ∝ 1/σ_min near singular J)
 _MIN_FRACTION = 2.0**-12  # a tracked pose step this small that finds no solution is a jump
+_WITNESS_SAMPLES = 33  # θ1 samples per interval part in the witness fallback
 _RANK_TOL = 1e-9  # σ_min / σ_max below this: J is singular, no null vector
 
 
@@ -157,8 +159,10 @@ def _continuation(ik, sc, T, T_prev, q_prev, s_prev: int, th_prev: float):
     """The ``restrict`` = (s, lo, hi) of the interval of pose T (its scan ``sc``) that
     continues the previous sample's, or None when the solution cannot be tracked there
     (rule in the module docstring)."""
-    for lo, hi in sc.branch_intervals[s_prev]:
-        if lo <= th_prev <= hi:
+    if any(lo <= th_prev <= hi for lo, hi in sc.branch_intervals[s_prev]):
+        q_fix, ok = ik.solve_batch(T[None], [th_prev])
+        r = _STEP_FACTOR * _own_step(ik, q_prev, T_prev, T) + _STEP_FLOOR
+        if ok[0, s_prev] and np.linalg.norm(q_fix[0, s_prev] - q_prev) <= r:
             return s_prev, th_prev, th_prev
     rv = Rotation.from_matrix(T[:3, :3] @ T_prev[:3, :3].T).as_rotvec()
     u, h = 0.0, 1.0
@@ -189,17 +193,32 @@ def _continuation(ik, sc, T, T_prev, q_prev, s_prev: int, th_prev: float):
 
 def _witness(ik, sc, T, q_c, s_c: int, th_c: float, r: float):
     """(q, s, θ1): the solution of T continuing q_c (branch index s_c, θ1 = th_c): the
-    nearest to q_c in the interval of branch s_c holding th_c, else the nearest to q_c
-    within r [rad] on branch s_c, then on the other branch; None when there is none."""
+    nearest to q_c on branch s_c, else on the other branch, if it is within r [rad] of
+    q_c; None when there is none.
+
+    ``_nearest_in`` searches the inside of an interval only from the scan grid's points
+    in it, so for intervals narrower than a grid cell it returns an end; when its answer
+    is farther than r, 33 evenly spaced θ1 per interval part within |θ1 − θ1_c| ≤ r are
+    tried too (any solution within r is a witness; it need not be the nearest).
+    """
     ones = np.ones(7)
-    for lo, hi in sc.branch_intervals[s_c]:
-        if lo <= th_c <= hi:
-            return ik._nearest_in(sc, T, q_c, ones, restrict=(s_c, th_c, th_c))
     for s in (s_c, 1 - s_c):
-        if any(lo <= th_c + r and hi >= th_c - r for lo, hi in sc.branch_intervals[s]):
-            found = ik._nearest_in(sc, T, q_c, ones, restrict=(s, th_c - r, th_c + r))
-            if np.linalg.norm(found[0] - q_c) <= r:
-                return found
+        parts = [
+            (max(lo, th_c - r), min(hi, th_c + r))
+            for lo, hi in sc.branch_intervals[s]
+            if lo <= th_c + r and hi >= th_c - r
+        ]
+        if not parts:
+            continue
+        found = ik._nearest_in(sc, T, q_c, ones, restrict=(s, th_c - r, th_c + r))
+        if np.linalg.norm(found[0] - q_c) <= r:
+            return found
+        th = np.concatenate([np.linspace(a, b, _WITNESS_SAMPLES) for a, b in parts])
+        qs, ok = ik.solve_batch(np.broadcast_to(T, (th.size, 4, 4)), th)
+        d = np.where(ok[:, s], np.linalg.norm(qs[:, s] - q_c, axis=1), np.inf)
+        k = int(np.argmin(d))
+        if d[k] <= r:
+            return qs[k, s], s, float(th[k])
     return None
 
 
