@@ -22,23 +22,28 @@ the least joint step that moves the hand from T_a to T_b to first order within t
 limits (J the 6×7 Jacobian, linear rows first, world-aligned; see :func:`_own_step`).
 
 * If θ1_{i−1} lies in an interval of branch σ_{i−1} at T_i and the solution there at
-  θ1 = θ1_{i−1} is within r = 5 δ + 10⁻⁶ rad of q_{i−1}, that interval continues (the
-  interval is connected). The distance matters: where θ2 = ±90° ends an interval, the
-  solution at fixed θ1 can move by radians (θ3, θ5) on the other side.
+  θ1 = θ1_{i−1} is within r = 5 min(δ, 0.01 rad) + 0.01 rad of q_{i−1}, that interval
+  continues (it is connected; a larger δ is no first-order estimate). The distance
+  matters: where θ2 = ±90° ends an interval, the solution at fixed θ1 can move by
+  radians (θ3, θ5) on the other side.
 * Otherwise the solution is tracked along the pose segment T_{i−1} → T_i (position
   linear, rotation geodesic) in sub-steps, halved until δ ≤ 0.01 rad: a sub-step from
-  the tracked q_c continues with the solution nearest to q_c on branch σ_c, else on the
-  other branch, if that one is within r = 5 δ + 10⁻⁶ rad of q_c (|Δθ1| ≤ ‖Δq‖: only
-  intervals meeting |θ1 − θ1_c| ≤ r can hold it). A branch change there is the reach
-  boundary, where the two branches coincide: no jump. The interval holding the tracked
-  solution at T_i continues.
-* A sub-step of 2⁻¹² of the sample step that still finds no such solution means none
+  the tracked q_c continues with a solution on branch σ_c, else on the other branch,
+  within r = 5 δ + 0.01 rad of q_c (|Δθ1| ≤ ‖Δq‖: only intervals meeting
+  |θ1 − θ1_c| ≤ r can hold one). A branch change there is the reach boundary, where
+  the two branches coincide: no jump. The interval holding the tracked solution at T_i
+  continues. The 0.01 rad admits the √-fast start of a ride along a limit where two
+  limits meet (the step over a fraction h of the pose step grows like √h there, not
+  like δ ∝ h).
+* A sub-step of 2⁻¹⁶ of the sample step that still finds no such solution means none
   is near the previous one — the limits cut the path of the redundancy — and the
   sample jumps to the solution nearest to c over every interval and branch, recorded
-  in ``info["jumps"]``. A discontinuity smaller than r (≤ 0.05 rad) counts as a step.
+  in ``info["jumps"]``. A discontinuity smaller than r (≤ 0.06 rad) counts as a step.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -52,11 +57,11 @@ __all__ = ["follow", "HUMANLIKE_WEIGHTS"]
 HUMANLIKE_WEIGHTS = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
 # a continuation may move the joints up to this many times the path's own step δ ...
 _STEP_FACTOR = 5.0
-# ... plus this many rad (repeated poses: δ_i = 0, the solution moves by rounding only)
-_STEP_FLOOR = 1e-6
+# ... plus this many rad (√-fast starts of a limit ride; repeated poses, where δ = 0)
+_STEP_FLOOR = 0.01
 _MAX_OWN_STEP = 0.01  # rad: a tracked pose step is halved until its δ is at most this ...
 _CAP_FRACTION = 2.0**-6  # ... or it is this fraction of the sample step (δ ∝ 1/σ_min near singular J)
-_MIN_FRACTION = 2.0**-12  # a tracked pose step this small that finds no solution is a jump
+_MIN_FRACTION = 2.0**-16  # a tracked pose step this small that finds no solution is a jump
 _WITNESS_SAMPLES = 33  # θ1 samples per interval part in the witness fallback
 _RANK_TOL = 1e-9  # σ_min / σ_max below this: J is singular, no null vector
 
@@ -161,11 +166,12 @@ def _continuation(ik, sc, T, T_prev, q_prev, s_prev: int, th_prev: float):
     (rule in the module docstring)."""
     if any(lo <= th_prev <= hi for lo, hi in sc.branch_intervals[s_prev]):
         q_fix, ok = ik.solve_batch(T[None], [th_prev])
-        r = _STEP_FACTOR * _own_step(ik, q_prev, T_prev, T) + _STEP_FLOOR
-        if ok[0, s_prev] and np.linalg.norm(q_fix[0, s_prev] - q_prev) <= r:
-            return s_prev, th_prev, th_prev
-    rv = Rotation.from_matrix(T[:3, :3] @ T_prev[:3, :3].T).as_rotvec()
-    u, h = 0.0, 1.0
+        if ok[0, s_prev]:
+            step = np.linalg.norm(q_fix[0, s_prev] - q_prev) - _STEP_FLOOR  # ≤ 0: no δ needed
+            if step <= 0.0 or step <= _STEP_FACTOR * min(_own_step(ik, q_prev, T_prev, T), _MAX_OWN_STEP):
+                return s_prev, th_prev, th_prev
+    rv = _log_rotation(T[:3, :3] @ T_prev[:3, :3].T)
+    u, h, grow = 0.0, 1.0, True
     q_c, s_c, th_c, T_c = q_prev, s_prev, th_prev, T_prev
     while u < 1.0:
         h = min(h, 1.0 - u)
@@ -173,35 +179,37 @@ def _continuation(ik, sc, T, T_prev, q_prev, s_prev: int, th_prev: float):
             T_n = T
         else:
             T_n = np.eye(4)
-            T_n[:3, :3] = Rotation.from_rotvec((u + h) * rv).as_matrix() @ T_prev[:3, :3]
+            T_n[:3, :3] = _exp_rotation((u + h) * rv) @ T_prev[:3, :3]
             T_n[:3, 3] = T_prev[:3, 3] + (u + h) * (T[:3, 3] - T_prev[:3, 3])
         delta = _own_step(ik, q_c, T_c, T_n)
         found = None
         if delta <= _MAX_OWN_STEP or h <= _CAP_FRACTION:
-            sc_n = sc if T_n is T else ik.scan(T_n)
-            found = _witness(ik, sc_n, T_n, q_c, s_c, th_c, _STEP_FACTOR * delta + _STEP_FLOOR)
+            r = _STEP_FACTOR * delta + _STEP_FLOOR
+            # only intervals within r of θ1_c can hold a witness: a window scan suffices
+            sc_n = sc if T_n is T else ik.scan(T_n, window=(th_c - r, th_c + r))
+            found = _witness(ik, sc_n, T_n, q_c, s_c, th_c, r)
         if found is None:
             if h <= _MIN_FRACTION:
                 return None
-            h *= 0.5
+            h, grow = 0.5 * h, False
             continue
         (q_c, s_c, th_c), T_c = found, T_n
         u += h
-        h *= 2.0
+        if grow:  # after a failure, the next success keeps h: a closing interval is then
+            h *= 2.0  # approached in a few sub-steps per halving, not in ever-repeated doublings
+        grow = True
     return s_c, th_c, th_c
 
 
 def _witness(ik, sc, T, q_c, s_c: int, th_c: float, r: float):
-    """(q, s, θ1): the solution of T continuing q_c (branch index s_c, θ1 = th_c): the
-    nearest to q_c on branch s_c, else on the other branch, if it is within r [rad] of
-    q_c; None when there is none.
+    """(q, s, θ1): a solution of T within r [rad] of q_c (branch index s_c, θ1 = th_c), on
+    branch s_c if there is one, else on the other branch; None when there is none.
 
-    ``_nearest_in`` searches the inside of an interval only from the scan grid's points
-    in it, so for intervals narrower than a grid cell it returns an end; when its answer
-    is farther than r, 33 evenly spaced θ1 per interval part within |θ1 − θ1_c| ≤ r are
-    tried too (any solution within r is a witness; it need not be the nearest).
+    Within each branch: the closest of 33 evenly spaced θ1 per interval part meeting
+    |θ1 − θ1_c| ≤ r (one vectorized closed-form pass), else the exact nearest by
+    ``_nearest_in`` (which searches the inside of an interval from the scan grid's points
+    in it only, so for an interval narrower than a grid cell it returns an end).
     """
-    ones = np.ones(7)
     for s in (s_c, 1 - s_c):
         parts = [
             (max(lo, th_c - r), min(hi, th_c + r))
@@ -210,15 +218,15 @@ def _witness(ik, sc, T, q_c, s_c: int, th_c: float, r: float):
         ]
         if not parts:
             continue
-        found = ik._nearest_in(sc, T, q_c, ones, restrict=(s, th_c - r, th_c + r))
-        if np.linalg.norm(found[0] - q_c) <= r:
-            return found
         th = np.concatenate([np.linspace(a, b, _WITNESS_SAMPLES) for a, b in parts])
         qs, ok = ik.solve_batch(np.broadcast_to(T, (th.size, 4, 4)), th)
         d = np.where(ok[:, s], np.linalg.norm(qs[:, s] - q_c, axis=1), np.inf)
         k = int(np.argmin(d))
         if d[k] <= r:
             return qs[k, s], s, float(th[k])
+        found = ik._nearest_in(sc, T, q_c, np.ones(7), restrict=(s, th_c - r, th_c + r))
+        if np.linalg.norm(found[0] - q_c) <= r:
+            return found
     return None
 
 
@@ -236,7 +244,7 @@ def _own_step(ik, q, T_prev, T) -> float:
     """
     e = np.empty(6)
     e[:3] = T[:3, 3] - T_prev[:3, 3]
-    e[3:] = Rotation.from_matrix(T[:3, :3] @ T_prev[:3, :3].T).as_rotvec()
+    e[3:] = _log_rotation(T[:3, :3] @ T_prev[:3, :3].T)
     J = ik.arm._jacobian(q)
     U, S, Vt = np.linalg.svd(J)
     if S[-1] <= _RANK_TOL * S[0]:
@@ -260,3 +268,23 @@ def _own_step(ik, q, T_prev, T) -> float:
         below_worse = np.max(np.where(nv > 0, viol, over)) > np.max(np.where(nv > 0, over, viol))
         a, b = (z, b) if below_worse else (a, z)
     return float(np.linalg.norm(dq + 0.5 * (a + b) * nv))
+
+
+def _log_rotation(R) -> np.ndarray:
+    """Rotation vector ω (3,) [rad] with R = exp([ω]×), |ω| ≤ π (closed form; scipy within 1e-6 of π)."""
+    v = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # sin φ · axis
+    s, c = float(np.linalg.norm(v)), 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    if s < 1e-12 and c > 0:
+        return v
+    if np.pi - math.atan2(s, c) < 1e-6:
+        return Rotation.from_matrix(R).as_rotvec()
+    return (math.atan2(s, c) / s) * v
+
+
+def _exp_rotation(w) -> np.ndarray:
+    """R = exp([ω]×) (3, 3) for a rotation vector ω (3,) [rad] (Rodrigues)."""
+    phi = float(np.linalg.norm(w))
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if phi < 1e-12:
+        return np.eye(3) + K
+    return np.eye(3) + (math.sin(phi) / phi) * K + ((1.0 - math.cos(phi)) / phi**2) * (K @ K)
