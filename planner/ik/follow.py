@@ -27,7 +27,8 @@ limits (J the 6×7 Jacobian, linear rows first, world-aligned; see :func:`_own_s
   matters: where θ2 = ±90° ends an interval, the solution at fixed θ1 can move by
   radians (θ3, θ5) on the other side.
 * Otherwise the solution is tracked along the pose segment T_{i−1} → T_i (position
-  linear, rotation geodesic) in sub-steps, halved until δ ≤ 0.01 rad: a sub-step from
+  linear, rotation geodesic) in sub-steps, shortened until δ ≤ 0.01 rad (or to 2⁻⁶ of
+  the sample step, where J is near-singular and δ ∝ 1/σ_min): a sub-step from
   the tracked q_c continues with a solution on branch σ_c, else on the other branch,
   within r = 5 δ + 0.01 rad of q_c (|Δθ1| ≤ ‖Δq‖: only intervals meeting
   |θ1 − θ1_c| ≤ r can hold one). A branch change there is the reach boundary, where
@@ -59,7 +60,7 @@ HUMANLIKE_WEIGHTS = np.array([1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
 _STEP_FACTOR = 5.0
 # ... plus this many rad (√-fast starts of a limit ride; repeated poses, where δ = 0)
 _STEP_FLOOR = 0.01
-_MAX_OWN_STEP = 0.01  # rad: a tracked pose step is halved until its δ is at most this ...
+_MAX_OWN_STEP = 0.01  # rad: a tracked pose step is shortened until its δ is at most this ...
 _CAP_FRACTION = 2.0**-6  # ... or it is this fraction of the sample step (δ ∝ 1/σ_min near singular J)
 _MIN_FRACTION = 2.0**-16  # a tracked pose step this small that finds no solution is a jump
 _WITNESS_SAMPLES = 33  # θ1 samples per interval part in the witness fallback
@@ -182,12 +183,13 @@ def _continuation(ik, sc, T, T_prev, q_prev, s_prev: int, th_prev: float):
             T_n[:3, :3] = _exp_rotation((u + h) * rv) @ T_prev[:3, :3]
             T_n[:3, 3] = T_prev[:3, 3] + (u + h) * (T[:3, 3] - T_prev[:3, 3])
         delta = _own_step(ik, q_c, T_c, T_n)
-        found = None
-        if delta <= _MAX_OWN_STEP or h <= _CAP_FRACTION:
-            r = _STEP_FACTOR * delta + _STEP_FLOOR
-            # only intervals within r of θ1_c can hold a witness: a window scan suffices
-            sc_n = sc if T_n is T else ik.scan(T_n, window=(th_c - r, th_c + r))
-            found = _witness(ik, sc_n, T_n, q_c, s_c, th_c, r)
+        if delta > _MAX_OWN_STEP and h > _CAP_FRACTION:  # δ ∝ h to first order: aim at 0.8 of the cap
+            h = max(h * 0.8 * _MAX_OWN_STEP / delta, _CAP_FRACTION)
+            continue
+        r = _STEP_FACTOR * delta + _STEP_FLOOR
+        # only intervals within r of θ1_c can hold a witness: a window scan suffices
+        sc_n = sc if T_n is T else ik.scan(T_n, window=(th_c - r, th_c + r))
+        found = _witness(ik, sc_n, T_n, q_c, s_c, th_c, r)
         if found is None:
             if h <= _MIN_FRACTION:
                 return None
@@ -195,8 +197,8 @@ def _continuation(ik, sc, T, T_prev, q_prev, s_prev: int, th_prev: float):
             continue
         (q_c, s_c, th_c), T_c = found, T_n
         u += h
-        if grow:  # after a failure, the next success keeps h: a closing interval is then
-            h *= 2.0  # approached in a few sub-steps per halving, not in ever-repeated doublings
+        if grow and delta < 0.5 * _MAX_OWN_STEP:  # after a failure the next success keeps h: a
+            h *= 2.0  # closing interval is approached in a few sub-steps per halving
         grow = True
     return s_c, th_c, th_c
 
