@@ -145,36 +145,42 @@ def test_limit_riding_line_has_no_jump(arm, ik, d, w, n):
 
 
 def _random_limit_paths(arm, ik, seed, count):
-    """Straight 3 cm lines with a 0.1 rad turn, from random in-limit configurations whose
-    human-like solution has θ6 or θ7 on a limit, 30 samples each."""
+    """Straight 1–10 cm lines with a turn of up to 0.5 rad, 6, 12 or 30 samples, from random
+    in-limit configurations, mostly ones whose human-like solution has θ6 or θ7 on a limit."""
     rng = np.random.default_rng(seed)
     out = []
     while len(out) < count:
         q = rng.uniform(arm.lower, arm.upper)
-        d, w = rng.normal(size=3), rng.normal(size=3)
-        if q[3] < 0.2:
+        if q[3] < 0.1:
             continue
         T = arm.fk(q)
         qh = ik.humanlike(T)
-        if not np.any(np.minimum(qh[5:] - arm.lower[5:], arm.upper[5:] - qh[5:]) < 1e-9):
+        n = int(rng.choice([6, 12, 30]))
+        on_limit = np.any(np.minimum(qh[5:] - arm.lower[5:], arm.upper[5:] - qh[5:]) < 1e-9)
+        if not on_limit and rng.random() < 0.7:
             continue
-        Ts = _line(T, 0.03 * d / np.linalg.norm(d), 0.1 * w / np.linalg.norm(w), 30)
+        d, w = rng.normal(size=3), rng.normal(size=3)
+        d *= rng.uniform(0.01, 0.1) / np.linalg.norm(d)
+        w *= rng.uniform(0.0, 0.5) / np.linalg.norm(w)
+        Ts = _line(T, d, w, n)
         if all(ik.intervals(T) for T in Ts):
             out.append(Ts)
     return out
 
 
 def test_random_limit_paths_report_exactly_the_real_jumps(arm, ik):
-    for Ts in _random_limit_paths(arm, ik, seed=3, count=40):
-        tr = ik.follow(Ts)
-        _check_exact(arm, tr, Ts)
-        jumps = {j["index"] for j in tr.info["jumps"]}
-        steps = np.linalg.norm(np.diff(tr.q, axis=0), axis=1)
-        for k in range(1, len(Ts)):
-            if k in jumps:  # no solution near the previous sample (dense scan)
-                assert _nearest_dense(ik, Ts[k], tr.q[k - 1]) > 0.05
-            elif steps[k - 1] > 2.0 * np.median(steps):  # the big steps are continuous
-                assert _continuous(ik, Ts[k - 1], Ts[k], tr.q[k - 1], tr.q[k])
+    for Ts in _random_limit_paths(arm, ik, seed=61, count=30):
+        for humanlike in (True, False):
+            tr = ik.follow(Ts, humanlike=humanlike)
+            _check_exact(arm, tr, Ts)
+            jumps = {j["index"] for j in tr.info["jumps"]}
+            steps = np.linalg.norm(np.diff(tr.q, axis=0), axis=1)
+            sig = tr.extras["sigma"][:, 0]
+            for k in range(1, len(Ts)):
+                if k in jumps:  # no solution near the previous sample (dense scan)
+                    assert _nearest_dense(ik, Ts[k], tr.q[k - 1]) > 0.05
+                elif steps[k - 1] > 2.0 * np.median(steps) or sig[k] != sig[k - 1]:
+                    assert _continuous(ik, Ts[k - 1], Ts[k], tr.q[k - 1], tr.q[k])
 
 
 def test_reach_boundary_branch_change_is_no_jump(arm, ik):
@@ -269,4 +275,21 @@ def test_humanlike_smooth_path_rides_a_fast_interval_end_continuously(arm, ik):
     big = np.flatnonzero(steps > 4.0 * np.median(steps)) + 1
     assert big.size >= 1 and flips.size >= 1
     for k in sorted(set(big) | set(flips)):
+        assert _continuous(ik, Ts[k - 1], Ts[k], tr.q[k - 1], tr.q[k])
+
+
+def test_theta2_limit_ride_then_real_jump(arm, ik):
+    # sample 0 sits where θ2 = 90° ends its θ1 interval; at T_1 θ1_0 lies in another interval
+    # whose solution at θ1_0 is radians away (the old code took a 3.8 rad step there and
+    # reported nothing); the solution rides θ2 = 90° instead, and at sample 5 really jumps
+    T0 = arm.fk(np.array([1.3723, 1.5468, -2.8475, 0.2195, 3.2848, -0.0949, 0.225]))
+    Ts = _line(T0, [-0.0232, 0.0114, 0.0587], [-0.1086, -0.0411, 0.022], 6)
+    tr = ik.follow(Ts)
+    _check_exact(arm, tr, Ts)
+    assert tr.q[0, 1] == pytest.approx(arm.upper[1], abs=1e-9)
+    qs, ok = ik.solve_batch(Ts[1][None], [tr.q[0, 0]])
+    assert ok[0].any() and np.linalg.norm(qs[0][ok[0]] - tr.q[0], axis=1).min() > 1.0
+    assert [j["index"] for j in tr.info["jumps"]] == [5]
+    assert _nearest_dense(ik, Ts[5], tr.q[4]) > 0.5
+    for k in range(1, 5):
         assert _continuous(ik, Ts[k - 1], Ts[k], tr.q[k - 1], tr.q[k])
