@@ -63,7 +63,7 @@ _STEP_FLOOR = 0.01
 _MAX_OWN_STEP = 0.01  # rad: a tracked pose step is shortened until its δ is at most this ...
 _CAP_FRACTION = 2.0**-6  # ... or it is this fraction of the sample step (δ ∝ 1/σ_min near singular J)
 _MIN_FRACTION = 2.0**-16  # a tracked pose step this small that finds no solution is a jump
-_WITNESS_SAMPLES = 33  # θ1 samples per interval part in the witness fallback
+_WITNESS_SAMPLES = 33  # θ1 samples per interval part near θ1_c tried for a witness
 _RANK_TOL = 1e-9  # σ_min / σ_max below this: J is singular, no null vector
 
 
@@ -197,8 +197,10 @@ def _continuation(ik, sc, T, T_prev, q_prev, s_prev: int, th_prev: float):
             continue
         (q_c, s_c, th_c), T_c = found, T_n
         u += h
-        if grow and delta < 0.5 * _MAX_OWN_STEP:  # after a failure the next success keeps h: a
-            h *= 2.0  # closing interval is approached in a few sub-steps per halving
+        # h doubles after a success, but not right after a failure: a closing interval is
+        # then approached in a few sub-steps per halving
+        if grow and delta < 0.5 * _MAX_OWN_STEP:
+            h *= 2.0
         grow = True
     return s_c, th_c, th_c
 
