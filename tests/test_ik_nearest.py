@@ -201,3 +201,42 @@ def test_humanlike_with_a_margin_from_the_limits(arm, ik):
     for bad in (-0.1, 0.8, float("nan"), "x"):
         with pytest.raises(pl.InvalidInput, match="margin"):
             ik.humanlike(T, margin=bad)
+
+
+# a pose whose σ = +1 branch has an interval 12 µrad wide, between θ7 rising through −45° and
+# θ3 falling through 90°, far narrower than a 2.6 mrad scan cell (found by the follow tests)
+_NARROW_T = np.array(
+    [
+        [-0.321167693554485, 0.195547142105192, 0.926613526682718, 0.035731252152798],
+        [0.066524235729882, -0.971373983070386, 0.228050676549156, 0.072895168175095],
+        [0.944682930235032, 0.134884766480371, 0.298965317543839, 0.413555448348445],
+        [0.0, 0.0, 0.0, 1.0],
+    ]
+)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_nearest_inside_an_interval_narrower_than_a_cell(arm, compiled):
+    ik = pl.ik.ArmarIK(arm, compiled=compiled)
+    T = _NARROW_T
+    ((lo, hi),) = [iv for iv in ik.intervals(T, branch=1) if iv[1] - iv[0] < 1e-4]
+    assert 5e-6 < hi - lo < 2e-5
+    # q_ref just off the solution at the interval's middle, across the solution curve
+    mid = ik.solve(T, 0.5 * (lo + hi))[0]
+    tangent = (ik.solve(T, 0.5 * (lo + hi) + 1e-7)[0] - ik.solve(T, 0.5 * (lo + hi) - 1e-7)[0]) / 2e-7
+    n = np.zeros(7)
+    n[4] = 1.0  # θ5 has room both ways
+    n -= tangent * (n @ tangent) / (tangent @ tangent)
+    q_ref = mid + 1e-3 * n / np.linalg.norm(n)
+    q = ik.nearest(T, q_ref)
+    assert np.max(np.abs(arm.fk(q) - T)) < 1e-10 and arm.within_limits(q)
+    th = np.linspace(lo, hi, 20001)
+    Q, ok = ik.solve_batch(np.broadcast_to(T, (len(th), 4, 4)), th)
+    dense = np.sum((Q[ok[:, 0], 0] - q_ref) ** 2, axis=1)
+    d = np.sum((q - q_ref) ** 2)
+    assert d <= dense.min() + 1e-15
+    assert d < min(dense[0], dense[-1]) - 1e-12  # strictly inside, not at an end
+    # the same interval is found from a q_ref whose window puts a grid point at its end
+    q_far = np.array([0.718243356999144, -0.604636349782326, 1.570791135077637, 2.05552054719121,
+                      1.445579540317357, -0.521886794011553, -0.785398163397348])  # fmt: skip
+    assert np.linalg.norm(ik.nearest(T, q_far) - q_far) < 1e-5

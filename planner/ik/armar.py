@@ -302,11 +302,11 @@ class ArmarIK:
         """Minimize D(θ1) = Σ w_j (q_j(θ1) − q_ref,j)² over the intervals of ``sc``.
 
         ``restrict`` = (s, lo, hi) keeps branch s and its intervals meeting [lo, hi] only.
-        Candidates: every interval end, every grid local minimum of D and the first and
-        last cell of every interval, each searched (by :func:`_newton_min`) when it could
-        beat the best value found (its value minus twice its rise to the neighbours — the
-        most a smooth minimum can hide within a cell — is below it). Returns (q, branch
-        index s, θ1).
+        Candidates: every interval end, every grid local minimum of D, the first and last
+        cell of every interval, and the whole of an interval with no grid point inside,
+        each searched (by :func:`_newton_min`) when it could beat the best value found (its
+        value minus twice its rise to the neighbours — the most a smooth minimum can hide
+        within a cell — is below it). Returns (q, branch index s, θ1).
         """
         w, R = self._wrist(T), T[:3, :3]
         wl, Rl, lo_l, hi_l = w.tolist(), R.tolist(), self._lower_list, self._upper_list
@@ -340,7 +340,12 @@ class ArmarIK:
             # √-steep and its minimum can sit inside that cell, closer to the end than the grid
             for lo, hi in ivs:
                 inner = sc.theta[(sc.theta > lo) & (sc.theta < hi)]
-                if not inner.size or lo not in end_vals or hi not in end_vals:
+                if lo not in end_vals or hi not in end_vals or hi <= lo:
+                    continue
+                if not inner.size:  # an interval within one grid cell: search all of it
+                    d_lo, d_hi = end_vals[lo], end_vals[hi]
+                    bound = min(d_lo, d_hi) - 2.0 * abs(d_hi - d_lo)
+                    interior.append((min(d_lo, d_hi), bound, s, 0.5 * (lo + hi), lo, hi, lo, hi))
                     continue
                 for end, nxt in ((lo, inner[0]), (hi, inner[-1])):
                     d_end, d_nxt = end_vals[end], dist(float(nxt), s)[0]

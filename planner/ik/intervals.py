@@ -150,18 +150,12 @@ def _quadratic_roots(a2: float, a1: float, a0: float) -> list[float]:
 def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN, window=None) -> Scan:
     """Evaluate both branches on the θ1 grid and refine every feasibility change.
 
-    ``window`` = (lo, hi) restricts the scan to θ1 ∈ [lo, hi] ∩ θ1's range (same grid
-    step); the window's bounds then end the intervals that cross them.
+    ``window`` = (lo, hi) restricts the scan to θ1 ∈ [lo, hi] ∩ θ1's range: the points of
+    the same grid inside it, plus its two bounds, which then end the intervals that cross them.
     """
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     bps = closed_form_breakpoints(lengths, lower, upper, w)
-    if window is not None:
-        lo_w, hi_w = max(float(window[0]), lower[0]), min(float(window[1]), upper[0])
-        if hi_w - lo_w < 1e-9:
-            mid = 0.5 * (lo_w + hi_w)
-            lo_w, hi_w = max(mid - 1e-9, lower[0]), min(mid + 1e-9, upper[0])
-        bps = np.concatenate([[lo_w], bps[(bps > lo_w) & (bps < hi_w)], [hi_w]])
     step = (upper[0] - lower[0]) / n_scan
     pieces = [bps[:1]]
     for a, b in zip(bps[:-1], bps[1:], strict=True):
@@ -172,6 +166,12 @@ def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN, window=Non
             m = max(3, int(math.ceil((b - a) / step)))
         pieces.append(np.linspace(a, b, m + 1)[1:])
     theta = np.concatenate(pieces)
+    if window is not None:  # the same grid inside the window, and the window's ends
+        lo_w, hi_w = max(float(window[0]), lower[0]), min(float(window[1]), upper[0])
+        if hi_w - lo_w < 1e-9:
+            mid = 0.5 * (lo_w + hi_w)
+            lo_w, hi_w = max(mid - 1e-9, lower[0]), min(mid + 1e-9, upper[0])
+        theta = np.concatenate([[lo_w], theta[(theta > lo_w) & (theta < hi_w)], [hi_w]])
     q, exists, inlim, margin = solve_arrays(lengths, lower, upper, w, R, theta, margins=True)
     theta, q, exists, inlim, margin = _subdivide(lengths, lower, upper, w, R, theta, q, exists, inlim, margin)
     ok = exists & inlim.all(axis=-1)
@@ -257,8 +257,9 @@ def _hidden_windows(lengths, lower, upper, w, R, theta, base_ok, margin) -> np.n
 def _section_search(lengths, lower, upper, w, R, a, b, br, sign) -> np.ndarray:
     """Maximize v = sign × (smallest margin) of branch br over brackets [a, b] (all arrays,
     one vectorized evaluation per round) until a point of the opposite feasibility (v ≥ 0)
-    appears, or the samples show v cannot reach 0 (their maximum is at a bracket end, or
-    it plus twice its change to the neighbouring samples is < 0); returns those points."""
+    appears, or the samples show v cannot reach 0 (their maximum plus twice its change to
+    the neighbouring samples is < 0); returns those points. Each round zooms into the two
+    sections around the maximum (the end section when the maximum is at a bracket end)."""
     frac = np.linspace(0.0, 1.0, _SECTIONS)
     hits = []
     for _ in range(_MAX_ROUNDS):
@@ -277,10 +278,9 @@ def _section_search(lengths, lower, upper, w, R, a, b, br, sign) -> np.ndarray:
         with np.errstate(invalid="ignore"):
             steps = np.abs(np.stack([val[rows, j] - val[rows, jl], val[rows, jr] - val[rows, j]]))
         change = np.max(np.where(np.isfinite(steps), steps, 0.0), axis=0)
-        # keep zooming only on an interior extremum that could still reach 0 (an extremum at
-        # a bracket end means v is monotone there: the cell's own ends already decide it)
-        interior = (j > 0) & (j < _SECTIONS - 1)
-        live = ~hit.any(axis=1) & interior & (val[rows, j] + 2.0 * change >= 0) & (b - a > _BRACKET_TOL)
+        # keep zooming on an extremum that could still reach 0; one at a bracket end zooms into
+        # the end section (the peak can sit within it: a window ending just past a grid point)
+        live = ~hit.any(axis=1) & (val[rows, j] + 2.0 * change >= 0) & (b - a > _BRACKET_TOL)
         a, b, br, sign = pts[rows, jl][live], pts[rows, jr][live], br[live], sign[live]
     return np.concatenate(hits) if hits else np.empty(0)
 

@@ -377,31 +377,16 @@ static int vec_push(Vec *v, double x) {
 }
 
 /* intervals.scan_theta1, grid part: breakpoints, then at least 3 cells between two of them
- * (step ≤ (θ1max − θ1min)/n_scan) where the closed-form conditions hold at their middle */
+ * (step ≤ (θ1max − θ1min)/n_scan) where the closed-form conditions hold at their middle;
+ * a window keeps the points of that same grid inside it, and its two ends */
 static int build_grid(const Pose *P, const double *window, int n_scan, Grid *g) {
-    double bps[16], sel[18];
+    double bps[16];
     int nb = breakpoints(P, bps);
-    int ns = 0;
-    if (window) {
-        double lo_w = fmax(window[0], P->lo[0]), hi_w = fmin(window[1], P->hi[0]);
-        if (hi_w - lo_w < 1e-9) {
-            double mid = 0.5 * (lo_w + hi_w);
-            lo_w = fmax(mid - 1e-9, P->lo[0]);
-            hi_w = fmin(mid + 1e-9, P->hi[0]);
-        }
-        sel[ns++] = lo_w;
-        for (int i = 0; i < nb; i++)
-            if (bps[i] > lo_w && bps[i] < hi_w) sel[ns++] = bps[i];
-        sel[ns++] = hi_w;
-    } else {
-        memcpy(sel, bps, (size_t)nb * sizeof(double));
-        ns = nb;
-    }
     double step = (P->hi[0] - P->lo[0]) / n_scan;
-    int ms[18];
+    int ms[16];
     int total = 1;
-    for (int i = 0; i + 1 < ns; i++) {
-        double a = sel[i], b = sel[i + 1];
+    for (int i = 0; i + 1 < nb; i++) {
+        double a = bps[i], b = bps[i + 1];
         int m = 2;
         if (closed_form_ok(P, 0.5 * (a + b))) {
             double c = ceil((b - a) / step);
@@ -412,11 +397,27 @@ static int build_grid(const Pose *P, const double *window, int n_scan, Grid *g) 
     }
     if (!grid_reserve(g, total + 64)) return 0;
     int n = 0;
-    g->th[n++] = sel[0];
-    for (int i = 0; i + 1 < ns; i++) {
-        double a = sel[i], b = sel[i + 1], d = (b - a) / ms[i];
+    g->th[n++] = bps[0];
+    for (int i = 0; i + 1 < nb; i++) {
+        double a = bps[i], b = bps[i + 1], d = (b - a) / ms[i];
         for (int k = 1; k < ms[i]; k++) g->th[n++] = a + k * d;
         g->th[n++] = b;
+    }
+    if (window) {
+        double lo_w = fmax(window[0], P->lo[0]), hi_w = fmin(window[1], P->hi[0]);
+        if (hi_w - lo_w < 1e-9) {
+            double mid = 0.5 * (lo_w + hi_w);
+            lo_w = fmax(mid - 1e-9, P->lo[0]);
+            hi_w = fmin(mid + 1e-9, P->hi[0]);
+        }
+        int k = 0;
+        double *th = g->th;
+        int first = 0;
+        while (first < n && th[first] <= lo_w) first++;
+        th[k++] = lo_w; /* th[0] ≤ lo_w, so first ≥ 1: the copy never overtakes its source */
+        for (int i = first; i < n && th[i] < hi_w; i++) th[k++] = th[i];
+        th[k++] = hi_w;
+        n = k;
     }
     g->n = n;
     for (int i = 0; i < n; i++) evaluate(P, g->th[i], 2, &g->pt[2 * i]);
@@ -452,8 +453,8 @@ static int section_search(const Pose *P, double a, double b, int s, double sign,
         int jl = j > 0 ? j - 1 : 0, jr = j < SECTIONS - 1 ? j + 1 : SECTIONS - 1;
         double s1 = fabs(val[j] - val[jl]), s2 = fabs(val[jr] - val[j]);
         double change = fmax(isfinite(s1) ? s1 : 0.0, isfinite(s2) ? s2 : 0.0);
-        int interior = j > 0 && j < SECTIONS - 1;
-        if (hit || !interior || !(val[j] + 2.0 * change >= 0.0) || !(b - a > BRACKET_TOL)) break;
+        /* a maximum at a bracket end zooms into the end section: the peak can sit within it */
+        if (hit || !(val[j] + 2.0 * change >= 0.0) || !(b - a > BRACKET_TOL)) break;
         double na = pts[jl], nb = pts[jr];
         a = na;
         b = nb;
@@ -813,7 +814,21 @@ static int nearest_in(const Pose *P, const Scan *sc, const double *qr, const dou
                     if (first < 0) first = i;
                     last = i;
                 }
-            if (first < 0 || !have[0] || !have[1] || status) continue;
+            if (!have[0] || !have[1] || status || hi <= lo) continue;
+            if (first < 0) { /* an interval within one grid cell: search all of it */
+                Candidate *c = list_push(&cands);
+                if (!c) {
+                    status = -1;
+                    break;
+                }
+                c->dgrid = fmin(vals[0], vals[1]);
+                c->bound = c->dgrid - 2.0 * fabs(vals[1] - vals[0]);
+                c->s = s;
+                c->t0 = 0.5 * (lo + hi);
+                c->a = c->lo = lo;
+                c->b = c->hi = hi;
+                continue;
+            }
             for (int e = 0; e < 2; e++) {
                 double end = ends[e], nxt = g->th[e == 0 ? first : last];
                 double d_end = vals[e], d_nxt = dist(&D, nxt, NULL);
