@@ -56,15 +56,18 @@ def _paired_us(fns, args_list, *, rounds: int = 3) -> list[float]:
     return best
 
 
-def _dense_check(arm, ik, n: int, seed: int) -> tuple[int, int]:
-    """Branches (of 2n) whose intervals miss a feasible point of a 200,001-point θ1 scan, and
-    branches with an infeasible scan point inside an interval farther than 1e-9 rad from its ends."""
+def _dense_check(arm, ik, n: int, seed: int) -> tuple[int, int, int]:
+    """On n random poses, against a 200,001-point θ1 scan (15.7 µrad spacing) of both branches:
+    branches (of 2n) whose intervals miss a feasible scan point, branches with an infeasible
+    scan point inside an interval farther than 1e-9 rad from its ends, and poses whose
+    ``nearest`` to a random in-limit q_ref is farther than the nearest scan point (by 1e-9)."""
     rng = np.random.default_rng(seed)
     th = np.linspace(arm.lower[0], arm.upper[0], 200001)
-    missed = extra = 0
+    missed = extra = worse = 0
     for _ in range(n):
         T = arm.fk(rng.uniform(arm.lower, arm.upper))
-        _, ok = ik.solve_batch(np.broadcast_to(T, (len(th), 4, 4)), th)
+        q_ref = rng.uniform(arm.lower, arm.upper)
+        Q, ok = ik.solve_batch(np.broadcast_to(T, (len(th), 4, 4)), th)
         sc = ik.scan(T)
         for s in (0, 1):
             inside = np.zeros(len(th), dtype=bool)
@@ -74,7 +77,9 @@ def _dense_check(arm, ik, n: int, seed: int) -> tuple[int, int]:
                 near |= (np.abs(th - lo) <= 1e-9) | (np.abs(th - hi) <= 1e-9)
             missed += bool(np.any(ok[:, s] & ~inside & ~near))
             extra += bool(np.any(inside & ~ok[:, s] & ~near))
-    return missed, extra
+        dense = np.sum((Q[ok] - q_ref) ** 2, axis=1).min()
+        worse += bool(np.sum((ik.nearest(T, q_ref) - q_ref) ** 2) > dense + 1e-9)
+    return missed, extra, worse
 
 
 def _clik(arm, T, q0, *, eps=1e-7, it_max=1000, dt=0.1, damp=1e-12):
@@ -268,11 +273,12 @@ def main(argv=None) -> None:
         f"largest FK error of the {int(okb.sum()):,} batch solutions: {batch_exact:.1e}\n"
     )
     if args.dense:
-        missed, extra = _dense_check(arm, ik, args.dense, args.seed + 3)
+        missed, extra, worse = _dense_check(arm, ik, args.dense, args.seed + 3)
         print(
-            f"Dense check of the intervals on {args.dense:,} random poses (× 2 branches) against a "
-            f"200,001-point θ1 scan: {missed} branches miss a feasible scan point, {extra} hold an "
-            "infeasible one (beyond 1e-9 rad of an end).\n"
+            f"Dense check on {args.dense:,} random poses (× 2 branches) against a 200,001-point θ1 "
+            f"scan: {missed} branches miss a feasible scan point, {extra} hold an infeasible one "
+            f"(beyond 1e-9 rad of an end); `nearest` to a random q_ref is farther than the nearest "
+            f"scan point on {worse} poses.\n"
         )
     print(
         f"| solver, {args.poses:,} poses from random in-limit configurations, random in-limit seed "
