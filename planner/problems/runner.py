@@ -32,7 +32,8 @@ Metrics of every row (:mod:`planner.metrics`):
 * ``gap`` = J / J* − 1 (:func:`planner.metrics.optimality_gap`; ``None`` for a follow
   problem, whose optimum is not a reach); ``final_error`` [m];
 * follow rows: ``tracking_error`` = max_k ‖x_k − p_k‖ [m] against the object trajectory,
-  and ``jumps``, the samples where the IK had to leave its θ1 interval or branch.
+  and ``jumps``, the samples where the IK solution could not continue from the previous
+  one (its feasible θ1 interval closed; see planner.ik.follow).
 """
 
 from __future__ import annotations
