@@ -11,7 +11,7 @@ human-like posture. The sum of the two squares is one weighted distance to the b
 c = (q_{i−1} + μ h_i) / (1 + μ) with weights 1 + μ (joints 1–4) and 1 (joints 5–7), so
 each sample is one :meth:`ArmarIK.nearest`-type 1-D minimization.
 
-Continuation is decided by the solution, not by θ1 alone (issue 3: a sample riding a
+Continuation is decided by the solution, not by θ1 alone (a sample riding a
 joint limit sits at an interval end, which moves with the pose, and the two branches
 meet at the reach boundary). The path's own step from (q, T_a) to T_b is
 
