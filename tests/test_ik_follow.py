@@ -11,7 +11,7 @@ import qpsolvers
 from scipy.spatial.transform import Rotation
 
 import planner as pl
-from planner.ik.follow import _own_step
+from planner.ik.follow import HUMANLIKE_WEIGHTS, _own_step
 
 # the hint: the human-like solution of this pose has θ6 at −45° and θ1 at an interval end
 Q_HINT = np.radians([20, 40, -60, 90, 120, 0, 0])
@@ -293,3 +293,35 @@ def test_theta2_limit_ride_then_real_jump(arm, ik):
     assert _nearest_dense(ik, Ts[5], tr.q[4]) > 0.5
     for k in range(1, 5):
         assert _continuous(ik, Ts[k - 1], Ts[k], tr.q[k - 1], tr.q[k])
+
+
+@pytest.mark.parametrize(
+    "q0, d, w, n, humanlike",
+    [  # lines from random limit-riding paths (seeds 62 and 61 of _random_limit_paths)
+        ([0.5622, 0.9282, 0.4854, 1.938, 4.7372, 0.624, 0.0582],
+         [0.0422, -0.0085, 0.048], [0.0023, 0.011, -0.0039], 30, False),
+        ([-1.4429, 0.0184, -3.1467, 1.056, 0.6971, 0.6217, 0.7854],
+         [0.0032, -0.0088, -0.0042], [-0.0943, 0.0202, 0.2542], 12, True),
+    ],
+)  # fmt: skip
+def test_sample_is_the_nearest_over_its_connected_piece(arm, ik, q0, d, w, n, humanlike):
+    # across the reach boundary the solutions form one curve made of both branches: every
+    # sample is the nearest to its reference over that whole piece (dense scan of each of
+    # its intervals), not stuck at the point where the two branches meet
+    Ts = _line(arm.fk(np.array(q0)), d, w, n)
+    tr = ik.follow(Ts, humanlike=humanlike)
+    _check_exact(arm, tr, Ts)
+    assert tr.info["jumps"] == []
+    mu = tr.info["pull"]
+    wt = np.ones(7) + mu * HUMANLIKE_WEIGHTS
+    for k in range(1, len(Ts)):
+        h = np.zeros(7)
+        h[:4] = ik.humanlike_posture(Ts[k]).q_model
+        ref = (tr.q[k - 1] + mu * HUMANLIKE_WEIGHTS * h) / wt
+        best = np.inf
+        for sg, lo, hi in _piece(ik, Ts[k], tr.q[k]):
+            th = np.linspace(lo, hi, 4001)
+            qs, ok = ik.solve_batch(np.broadcast_to(Ts[k], (th.size, 4, 4)), th)
+            s = 0 if sg == 1 else 1
+            best = min(best, np.sum(wt * (qs[ok[:, s], s] - ref) ** 2, axis=1).min())
+        assert np.sum(wt * (tr.q[k] - ref) ** 2) <= best + 1e-12

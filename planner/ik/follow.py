@@ -36,6 +36,10 @@ limits (J the 6×7 Jacobian, linear rows first, world-aligned; see :func:`_own_s
   continues. The 0.01 rad admits the √-fast start of a ride along a limit where two
   limits meet (the step over a fraction h of the pose step grows like √h there, not
   like δ ∝ h).
+* The sample is the nearest to c on the continued interval; where that lands on a point
+  at which the two branches meet (the reach boundary), the curve of solutions goes on
+  along the other branch's interval through the point, and the nearer of the two minima
+  is taken (a branch change, no jump).
 * A sub-step of 2⁻¹⁶ of the sample step that still finds no such solution means none
   is near the previous one — the limits cut the path of the redundancy — and the
   sample jumps to the solution nearest to c over every interval and branch, recorded
@@ -138,7 +142,8 @@ def follow(ik, Ts, *, q0=None, humanlike: bool = True, pull: float = 0.1, dt: fl
             ref = (q[i - 1] + mu * HUMANLIKE_WEIGHTS * h) / wts
             restrict = _continuation(ik, sc, T, poses[i - 1], q[i - 1], s_prev, th_prev)
             if restrict is not None:
-                q[i], s_new, th_new = ik._nearest_in(sc, T, ref, wts, restrict=restrict)
+                found = ik._nearest_in(sc, T, ref, wts, restrict=restrict)
+                q[i], s_new, th_new = _across_reach_boundary(ik, sc, T, ref, wts, *found)
             else:
                 q[i], s_new, th_new = ik._nearest_in(sc, T, ref, wts)
                 jumps.append(
@@ -205,14 +210,28 @@ def _continuation(ik, sc, T, T_prev, q_prev, s_prev: int, th_prev: float):
     return s_c, th_c, th_c
 
 
+def _across_reach_boundary(ik, sc, T, ref, wts, q, s: int, th: float):
+    """(q, s, θ1): where the nearest solution on the continued interval sits at a point where
+    the two branches meet (the reach boundary, δ = 0 in θ2 = γ ± δ: both give the same q),
+    the curve of solutions goes on along the other branch; the nearest to ``ref`` (weights
+    ``wts``) over that branch's interval through the point, if nearer, else (q, s, θ1)."""
+    other = 1 - s
+    if not any(lo - 1e-9 <= th <= hi + 1e-9 for lo, hi in sc.branch_intervals[other]):
+        return q, s, th
+    q_o, ok = ik.solve_batch(T[None], [th])
+    if not ok[0, other] or np.max(np.abs(q_o[0, other] - q)) > 1e-6:
+        return q, s, th
+    cand = ik._nearest_in(sc, T, ref, wts, restrict=(other, th, th))
+    return cand if np.sum(wts * (cand[0] - ref) ** 2) < np.sum(wts * (q - ref) ** 2) else (q, s, th)
+
+
 def _witness(ik, sc, T, q_c, s_c: int, th_c: float, r: float):
     """(q, s, θ1): a solution of T within r [rad] of q_c (branch index s_c, θ1 = th_c), on
     branch s_c if there is one, else on the other branch; None when there is none.
 
     Within each branch: the closest of 33 evenly spaced θ1 per interval part meeting
     |θ1 − θ1_c| ≤ r (one vectorized closed-form pass), else the exact nearest by
-    ``_nearest_in`` (which searches the inside of an interval from the scan grid's points
-    in it only, so for an interval narrower than a grid cell it returns an end).
+    ``_nearest_in``.
     """
     for s in (s_c, 1 - s_c):
         parts = [
