@@ -135,3 +135,23 @@ def test_solve_and_batch_match_python(arm, pair):
         assert a.shape == b.shape
         for q in a:
             assert _exact(arm, q, Ts[i])
+
+
+def test_pickle_and_copy(arm, pair, monkeypatch):
+    import copy
+    import pickle
+
+    compiled, _ = pair
+    q = np.array([0.2, 0.5, -0.5, 1.0, 1.5, 0.1, 0.1])
+    T, ref = arm.fk(q), q + 0.05
+    blob = pickle.dumps(compiled)
+    for other in (pickle.loads(blob), copy.deepcopy(compiled)):
+        assert other.compiled
+        np.testing.assert_array_equal(other.nearest(T, ref), compiled.nearest(T, ref))
+    monkeypatch.setenv("PLANNER_COMPILE", "0")  # a process without the compiled search
+    other = pickle.loads(blob)
+    assert not other.compiled
+    assert (
+        abs(np.sum((other.nearest(T, ref) - ref) ** 2) - np.sum((compiled.nearest(T, ref) - ref) ** 2))
+        < 1e-12
+    )

@@ -74,6 +74,18 @@ class ArmarIK:
         self.compiled = self._native is not None
         self._inner = {}  # margin → this solver with shrunk limits (see nearest)
 
+    def __getstate__(self) -> dict:
+        # pickled without the loaded library: the receiving process builds its own (or, without
+        # a compiler there, keeps the Python implementation)
+        state = dict(self.__dict__, _native=None, _inner={})
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self.compiled:
+            self._native = search_for(self.l_h, self.lengths, self.lower, self.upper)
+            self.compiled = self._native is not None
+
     def __repr__(self) -> str:
         return f"ArmarIK(l_s={self.l_s}, l_u={self.l_u}, l_f={self.l_f}, l_h={self.l_h})"
 
