@@ -7,16 +7,6 @@ import planner as pl
 from planner.kinematics import dh_fk
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return pl.robots.armar7()
-
-
-@pytest.fixture(scope="module")
-def ik(arm):
-    return pl.ik.ArmarIK(arm)
-
-
 def _random_q(arm, n, seed):
     return np.random.default_rng(seed).uniform(arm.lower, arm.upper, size=(n, 7))
 

@@ -10,21 +10,10 @@ import pytest
 import qpsolvers
 from scipy.spatial.transform import Rotation
 
-import planner as pl
 from planner.ik.follow import HUMANLIKE_WEIGHTS, _own_step
 
 # the hint: the human-like solution of this pose has θ6 at −45° and θ1 at an interval end
 Q_HINT = np.radians([20, 40, -60, 90, 120, 0, 0])
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return pl.robots.armar7()
-
-
-@pytest.fixture(scope="module")
-def ik(arm):
-    return pl.ik.ArmarIK(arm)
 
 
 def _line(T0, d, w, n):

@@ -6,16 +6,6 @@ import pytest
 import planner as pl
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return pl.robots.armar7()
-
-
-@pytest.fixture(scope="module")
-def ik(arm):
-    return pl.ik.ArmarIK(arm)
-
-
 def _feasible(ik, T, th):
     """Brute force: branch feasibility (M, 2) at θ1 values th, by the batch closed form."""
     _, ok = ik.solve_batch(np.broadcast_to(T, (len(th), 4, 4)), th)

@@ -8,16 +8,6 @@ from planner.ik.humanlike import soechting_flanders
 from planner.kinematics import dh_fk
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return pl.robots.armar7()
-
-
-@pytest.fixture(scope="module")
-def ik(arm):
-    return pl.ik.ArmarIK(arm)
-
-
 def test_nearest_recovers_q(arm, ik):
     rng = np.random.default_rng(10)
     for _ in range(300):

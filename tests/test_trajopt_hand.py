@@ -15,11 +15,6 @@ KNOTS = 16
 
 
 @pytest.fixture(scope="module")
-def arm():
-    return pl.robots.armar7()
-
-
-@pytest.fixture(scope="module")
 def reach(arm):
     target = arm.position(Q0) + DX
     return target, min_jerk(arm, Q0, target=target, duration=T, knots=KNOTS, cost="hand", dt=0.005)

@@ -12,11 +12,6 @@ QG = np.array([0.5, 0.1, -0.8, 0.9, 1.5, -0.1, 0.2])
 T = 1.2
 
 
-@pytest.fixture(scope="module")
-def arm():
-    return pl.robots.armar7()
-
-
 def quintic(t):
     """Flash & Hogan: q0 + Δq (10s³ − 15s⁴ + 6s⁵) and its first two derivatives."""
     s = (t / T)[:, None]
