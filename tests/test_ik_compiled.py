@@ -155,3 +155,19 @@ def test_pickle_and_copy(arm, pair, monkeypatch):
         abs(np.sum((other.nearest(T, ref) - ref) ** 2) - np.sum((compiled.nearest(T, ref) - ref) ** 2))
         < 1e-12
     )
+
+
+def test_scan_buffers_grow_when_the_grid_outgrows_them(arm, pair):
+    # n_scan = 4 sizes the first buffers for 72 points; subdivision and hidden-window points
+    # near the stretched arm make ~100: the call is repeated with the sizes the C side asks for
+    compiled, python = pair
+    q = np.array([-1.275090007330777, 1.207846188977364, -0.5853283431090897, 0.001787005208714307,
+                  3.2720080402435805, -0.4030625233777928, -0.166118900766121])  # fmt: skip
+    T = arm.fk(q)
+    theta, Q, ok, branches = compiled._native.scan(T, None, n_scan=4)
+    assert len(theta) > 2 * 4 + 64
+    assert np.all(np.diff(theta) >= 0) and Q.shape == (len(theta), 2, 7) and ok.shape == (len(theta), 2)
+    for s in (0, 1):
+        ref = python.scan(T).branch_intervals[s]
+        assert len(branches[s]) == len(ref)
+        np.testing.assert_allclose(np.reshape(branches[s], (-1, 2)), np.reshape(ref, (-1, 2)), atol=1e-11)
