@@ -587,9 +587,9 @@ static double refine_end(const Pose *P, double a, double b, int s) {
     return a;
 }
 
-/* intervals._refine: the runs of feasible grid points of branch s, ends refined;
- * iv[2 k], iv[2 k + 1] for k < returned count (≤ cap) */
-static int refine(const Pose *P, const Grid *g, int s, double *iv, int cap, int *needed) {
+/* intervals._refine: the runs of feasible grid points of branch s, ends refined, into
+ * iv[2 k], iv[2 k + 1] (room for one per run); returns their count */
+static int refine(const Pose *P, const Grid *g, int s, double *iv) {
     int n = 0, M = g->n;
     for (int i = 0; i < M; i++) {
         if (!g->pt[2 * i + s].ok || (i > 0 && g->pt[2 * (i - 1) + s].ok)) continue;
@@ -597,15 +597,12 @@ static int refine(const Pose *P, const Grid *g, int s, double *iv, int cap, int 
         while (e + 1 < M && g->pt[2 * (e + 1) + s].ok) e++;
         double lo = i > 0 ? refine_end(P, g->th[i], g->th[i - 1], s) : g->th[i];
         double hi = e < M - 1 ? refine_end(P, g->th[e], g->th[e + 1], s) : g->th[e];
-        if (n < cap) {
-            iv[2 * n] = lo;
-            iv[2 * n + 1] = hi;
-        }
+        iv[2 * n] = lo;
+        iv[2 * n + 1] = hi;
         n++;
         i = e;
     }
-    *needed = n;
-    return n <= cap ? n : cap;
+    return n;
 }
 
 /* intervals._subdivide: cells over which a margin changes by Δ > SMOOTH are cut into
@@ -664,8 +661,7 @@ static int run_scan(const Pose *P, const double *window, int n_scan, Scan *sc) {
             runs += sc->g.pt[2 * i + s].ok && !(i > 0 && sc->g.pt[2 * (i - 1) + s].ok);
         sc->iv[s] = malloc((size_t)(2 * runs + 2) * sizeof(double));
         if (!sc->iv[s]) return 0;
-        int needed;
-        sc->niv[s] = refine(P, &sc->g, s, sc->iv[s], runs, &needed);
+        sc->niv[s] = refine(P, &sc->g, s, sc->iv[s]);
     }
     return 1;
 }
