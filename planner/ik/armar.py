@@ -44,9 +44,10 @@ class ArmarIK:
         :func:`planner.ik.solve_numeric` for them).
     compiled : bool
         Run the θ1 scan and the nearest search compiled to C (:mod:`planner.ik.native`;
-        built once per machine by the system compiler, ~1 s) when a compiler is available
+        built once per machine by the system compiler, ~0.5 s) when a compiler is available
         and ``PLANNER_COMPILE`` is not 0; ``False`` keeps the Python implementation (same
-        results to ~1e-12 rad, 5–10× slower). ``self.compiled`` says which one runs.
+        results to ~1e-12 rad; 10–17× slower for intervals and nearest, 2× for solve, see
+        benchmarks/ik.md). ``self.compiled`` says which one runs.
 
     Notes
     -----
