@@ -3,7 +3,7 @@
 The scan of both branches over the θ1 grid, the hidden-window search, the refinement of
 the interval ends (:mod:`planner.ik.intervals`) and the 1-D minimizations of
 :meth:`ArmarIK.nearest` are the same algorithm in C, built at first use by the system
-compiler and cached (:mod:`planner._native`), and called through ctypes: ~0.3 µs per θ1
+compiler and cached (:mod:`planner._native`), and called through ctypes: ~0.16 µs per θ1
 value instead of ~1 µs vectorized NumPy (plus ~150 µs of fixed cost per NumPy pass) or
 ~3 µs of scalar Python. Without a compiler, or with ``PLANNER_COMPILE=0``,
 :func:`search_for` returns None and ArmarIK keeps the Python implementation, which
