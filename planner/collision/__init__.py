@@ -1,0 +1,13 @@
+"""Collision geometry of arms and scenes, signed distances, and clearance certificates.
+
+One arm, two geometric views: the **exact** one (the URDF's meshes and primitives, through
+Pinocchio and coal) gives every verdict ("free", "certified"); the **proxy** (spheres proved to
+contain the exact shapes) guides optimization with smooth signed distances and their exact
+gradients. This package sits beside :mod:`planner.robots` and imports none of ``ik``,
+``control`` or ``trajopt``: they call down into it.
+"""
+
+from planner.collision.bodies import ArmGeometry, Body, SphereProxy
+from planner.collision.shapes import Shape
+
+__all__ = ["Shape", "Body", "SphereProxy", "ArmGeometry"]
