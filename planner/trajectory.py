@@ -27,6 +27,7 @@ from planner._checks import (
     check_number,
 )
 from planner.errors import InvalidInput, PlannerError
+from planner.polynomial import KnotStates, PiecewisePolynomial
 from planner.results import Result, result_from_info
 from planner.robots.arm import Arm
 
@@ -59,11 +60,16 @@ class Trajectory:
         afterwards does not change it.
     extras : dict of str → ndarray (N, k)
         Further per-sample series, e.g. the JLA weight ratios of eq. 12.
-    cubic : planner.trajopt.transcription.Solution or None
-        The exact piecewise cubic the samples were taken from (an optimizer's result, its
-        time origin at ``t[0]``), or None; :meth:`at` evaluates it. Checked on
-        construction: its duration is ``t[-1] − t[0]`` and it reproduces q, qd, qdd at
-        the sample times to 10⁻⁹ (relative to 1 + their largest magnitude).
+    cubic : planner.polynomial.KnotStates or None
+        The knot states of the exact piecewise cubic the samples were taken from (an
+        optimizer's result, a :class:`planner.trajopt.transcription.Solution`; after
+        :meth:`load`, the saved :class:`~planner.polynomial.KnotStates`), its time origin
+        at ``t[0]``, or None. Checked on construction: its duration is ``t[-1] − t[0]`` and
+        it reproduces q, qd, qdd at the sample times to 10⁻⁹ (relative to 1 + their
+        largest magnitude).
+    polynomial : planner.polynomial.PiecewisePolynomial
+        The motion :meth:`at` evaluates, on [t[0], t[-1]] (built on first use): the cubic
+        when kept, else the not-a-knot spline of the samples.
 
     Every value is checked on construction (:class:`~planner.errors.InvalidInput`
     otherwise), so that the metrics of any trajectory are finite sums of finite terms.
@@ -89,17 +95,21 @@ class Trajectory:
         self.result = result_from_info(self.info)
         self.extras = _as_extras(extras, N)
         self.cubic = None if cubic is None else self._checked_cubic(cubic)
-        self._spline = None
+        self._polynomial: PiecewisePolynomial | None = None
 
     def _checked_cubic(self, cubic):
         """Return ``cubic`` checked against the samples, else raise InvalidInput.
 
-        ``cubic`` must be a transcription Solution of n joints over [t0, T] that
-        reproduces the samples (q, qd, qdd to 10⁻⁹ (1 + their largest magnitude)).
+        ``cubic`` must be the KnotStates (a transcription Solution) of n joints over
+        [0, t[-1] − t[0]] that reproduce the samples (q, qd, qdd to 10⁻⁹ (1 + their largest
+        magnitude)).
         """
-        from planner.trajopt.transcription import Solution
-
-        check_instance(cubic, "cubic", Solution, "a planner.trajopt.transcription.Solution or None")
+        check_instance(
+            cubic,
+            "cubic",
+            KnotStates,
+            "a planner.trajopt.transcription.Solution (a planner.polynomial.KnotStates) or None",
+        )
         K = np.shape(cubic.q)[0] if np.ndim(cubic.q) == 2 else 0
         for key, rows in (("q", K), ("qd", K), ("qdd", K), ("jerk", K - 1)):
             as_matrix(getattr(cubic, key), (rows, self.n), f"cubic.{key}", bound=MAX_DERIVATIVE)
@@ -116,13 +126,54 @@ class Trajectory:
         return cubic
 
     # -- evaluation ------------------------------------------------------------------
+    @property
+    def polynomial(self) -> PiecewisePolynomial:
+        """The exact motion q(t) on [t[0], t[-1]] that :meth:`at` evaluates.
+
+        An optimizer's trajectory (``cubic`` kept): its piecewise cubic
+        (:meth:`~planner.polynomial.PiecewisePolynomial.from_knot_states`) moved to start at
+        t[0]. A sampled one: the not-a-knot cubic spline of the samples q(t_k)
+        (``scipy.interpolate.CubicSpline``), its last interval split at its midpoint and the
+        second half expanded about t[-1] with the last sample as its value there, so that
+        q is every sample itself at its time. One sample: a constant on [t[0], t[0]].
+        Built on first use.
+        """
+        if self._polynomial is None:
+            self._polynomial = self._cubic_polynomial() if self.cubic is not None else self._spline()
+        return self._polynomial
+
+    def _cubic_polynomial(self) -> PiecewisePolynomial:
+        """Return the cubic on [t[0], t[-1]] (its last piece, about the end, ends at t[-1])."""
+        p = self.cubic.polynomial()
+        t0, t1 = float(self.t[0]), float(self.t[-1])
+        breaks, origins = p.breaks + t0, p.origins + t0
+        breaks[-1] = origins[-1] = t1  # T + t0 rounded as the samples' end (≤ 10⁻⁹ T off)
+        return PiecewisePolynomial(breaks, p.taylor, origins=origins)
+
+    def _spline(self) -> PiecewisePolynomial:
+        """Return the not-a-knot spline of the samples, exact at every sample (:attr:`polynomial`)."""
+        if len(self) == 1:
+            return PiecewisePolynomial(self.t[[0, 0]], self.q[None])
+        from scipy.interpolate import CubicSpline
+
+        p = PiecewisePolynomial.from_ppoly(CubicSpline(self.t, self.q, axis=0, bc_type="not-a-knot"))
+        t1 = float(self.t[-1])
+        end = np.stack([p(t1, nu) for nu in range(p.degree + 1)])
+        end[0] = self.q[-1]
+        middle = 0.5 * (float(self.t[-2]) + t1)
+        return PiecewisePolynomial(
+            np.r_[self.t[:-1], middle, t1],
+            np.concatenate([p.taylor, end[:, None]], axis=1),
+            origins=np.r_[self.t[:-1], t1],
+        )
+
     def at(self, t):
         """Joint positions, velocities and accelerations at time(s) t.
 
-        An optimizer's trajectory (``cubic`` kept, :func:`planner.trajopt.min_jerk`) is
-        evaluated exactly: its piecewise cubic (:meth:`~planner.trajopt.transcription.
-        Solution.sample`), the same numbers as its own samples at any dt. A sampled one
-        (a rollout, a retimed path, a loaded file without a cubic) is interpolated by the
+        The values and derivatives of :attr:`polynomial`. An optimizer's trajectory
+        (``cubic`` kept, :func:`planner.trajopt.min_jerk`) is evaluated exactly: its
+        piecewise cubic, the same numbers as its own samples at any dt. A sampled one (a
+        rollout, a retimed path, a loaded file without a cubic) is interpolated by the
         not-a-knot cubic spline of its samples q(t_k) (``scipy.interpolate.CubicSpline``,
         C²; a line through two samples, a parabola through three); q̇ and q̈ are that
         spline's derivatives, not the stored ``qd``, ``qdd`` (a controller's own
@@ -147,10 +198,7 @@ class Trajectory:
         """
         scalar = np.ndim(t) == 0
         times = self._checked_times(t, scalar)
-        if self.cubic is not None:
-            q, qd, qdd, _ = self.cubic.sample(times - self.t[0])
-        else:
-            q, qd, qdd = self._interpolated(times)
+        q, qd, qdd = (self.polynomial(times, nu) for nu in range(3))
         return (q[0], qd[0], qdd[0]) if scalar else (q, qd, qdd)
 
     def _checked_times(self, t, scalar: bool) -> np.ndarray:
@@ -163,22 +211,6 @@ class Trajectory:
             bad = times[(times < t0) | (times > t1)][0]
             raise InvalidInput(f"{name}: got {bad:.9g}")
         return times
-
-    def _interpolated(self, times: np.ndarray):
-        """Evaluate the not-a-knot cubic spline of the samples at ``times`` (:meth:`at`)."""
-        M = times.shape[0]
-        if len(self) == 1:
-            return (np.repeat(self.q, M, axis=0), np.zeros((M, self.n)), np.zeros((M, self.n)))
-        if self._spline is None:
-            from scipy.interpolate import CubicSpline
-
-            self._spline = CubicSpline(self.t, self.q, axis=0, bc_type="not-a-knot")
-        q = self._spline(times)
-        qd, qdd = self._spline(times, 1), self._spline(times, 2)
-        k = np.searchsorted(self.t, times)
-        hit = (k < len(self)) & (self.t[np.minimum(k, len(self) - 1)] == times)
-        q[hit] = self.q[k[hit]]
-        return q, qd, qdd
 
     def _gradient(self, y: np.ndarray) -> np.ndarray:
         if len(self.t) < 2:
@@ -462,8 +494,8 @@ def _cubic_arrays(cubic) -> dict[str, np.ndarray]:
     return {k: np.asarray(getattr(cubic, k), dtype=float) for k in _CUBIC_KEYS}
 
 
-def _cubic_from(arrays: dict):
-    """Return the Solution of saved cubic arrays (None when there are none).
+def _cubic_from(arrays: dict) -> KnotStates | None:
+    """Return the KnotStates of saved cubic arrays (None when there are none).
 
     Checked as
     Trajectory checks a given cubic; InvalidInput for a partial or malformed set.
@@ -472,11 +504,9 @@ def _cubic_from(arrays: dict):
         return None
     if set(arrays) != set(_CUBIC_KEYS):
         raise InvalidInput(f"the cubic must have the arrays {list(_CUBIC_KEYS)}, got {sorted(arrays)}")
-    from planner.trajopt.transcription import Solution
-
     duration = as_matrix(arrays["duration"], (), "cubic duration")
     parts = {k: as_matrix(arrays[k], (-1, -1), f"cubic {k}", bound=MAX_DERIVATIVE) for k in _CUBIC_KEYS[:4]}
-    return Solution(**parts, duration=float(duration))
+    return KnotStates(**parts, duration=float(duration))
 
 
 def _as_info(info) -> dict:

@@ -42,3 +42,34 @@ def test_the_public_names_are_the_same_functions():
     assert metrics.optimality_gap is gap.optimality_gap is planner.trajopt.optimality_gap
     assert metrics.squared_jerk is _jerk.squared_jerk is gap.squared_jerk
     assert "optimality_gap" in dir(metrics)
+
+
+# -- layers: the trajectory and its polynomial sit below the optimizers and the timing ------------
+_ABOVE_TRAJECTORY = (
+    "planner.trajopt",
+    "planner.timing",
+    "planner.control",
+    "planner.collision",
+    "planner.ik",
+)
+
+
+def test_the_trajectory_layer_imports_nothing_above_it():
+    """planner.trajectory and planner.polynomial import no trajopt, timing, control, collision, ik.
+
+    At any level (module or inside functions): the optimizer's exact cubic reaches the trajectory
+    as planner.polynomial.KnotStates, which trajopt's Solution extends.
+    """
+    for name in ("trajectory.py", "polynomial.py"):
+        used = _imports(os.path.join(ROOT, name), top_level_only=False)
+        above = sorted(m for m in used if m.startswith(_ABOVE_TRAJECTORY))
+        assert not above, (name, above)
+    used = _imports(os.path.join(ROOT, "polynomial.py"), top_level_only=False)
+    assert {m for m in used if m.startswith("planner")} <= {"planner._checks", "planner.errors"}, used
+
+
+def test_the_solution_is_the_trajectory_layers_knot_states():
+    from planner.polynomial import KnotStates
+    from planner.trajopt.transcription import Solution
+
+    assert issubclass(Solution, KnotStates)

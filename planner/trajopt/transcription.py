@@ -44,6 +44,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.polynomial import KnotStates
+
 __all__ = [
     "LIMIT_MARGIN",
     "RATE_MARGIN",
@@ -177,19 +179,15 @@ class Layout:
         return np.concatenate([np.asarray(a, dtype=float).ravel() for a in (Q, dQ, ddQ, U)])
 
 
-@dataclass
-class Solution:
+class Solution(KnotStates):
     """A solved transcription in physical units, evaluated exactly between knots.
 
     ``q, qd, qdd`` (K, n) are the knot states [rad, rad/s, rad/s²], ``jerk`` (K − 1, n)
-    the constant jerk of each interval [rad/s³], ``duration`` T [s].
+    the constant jerk of each interval [rad/s³], ``duration`` T [s]: a
+    :class:`~planner.polynomial.KnotStates` (its :meth:`~planner.polynomial.KnotStates.sample`
+    and :meth:`~planner.polynomial.KnotStates.polynomial` evaluate the cubic) with the
+    solver's views below.
     """
-
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-    jerk: np.ndarray
-    duration: float
 
     @classmethod
     def from_normalized(cls, layout: Layout, x: np.ndarray, duration: float) -> Solution:
@@ -200,33 +198,6 @@ class Solution:
         Q, dQ, ddQ, U = layout.split(x)
         T = float(duration)
         return cls(Q.copy(), dQ / T, ddQ / T**2, U / T**3, T)
-
-    @property
-    def times(self) -> np.ndarray:
-        """Knot times t_k = k T / (K − 1) [s], shape (K,)."""
-        return np.linspace(0.0, self.duration, self.q.shape[0])
-
-    def sample(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Evaluate the exact piecewise cubic at times t (M,) in [0, T]: q, q̇, q̈, q⃛, each (M, n).
-
-        On interval k with τ = t − t_k:  q = q_k + q̇_k τ + q̈_k τ²/2 + u_k τ³/6. The last
-        interval is evaluated from its end state instead (τ = t − T ≤ 0), so the motion ends
-        exactly at q_{K−1}, at rest: the solvers meet the dynamics rows to a residual (≲ 1e-12
-        rad), which this puts at knot K − 2 rather than at the end, where q_goal may lie on a
-        limit.
-        """
-        t = np.clip(np.asarray(t, dtype=float).ravel(), 0.0, self.duration)
-        N = self.jerk.shape[0]
-        h = self.duration / N
-        k = np.minimum((t / h).astype(int), N - 1)
-        last = k == N - 1
-        tau = np.where(last, t - self.duration, t - k * h)[:, None]
-        base = np.where(last, N, k)  # the state the cubic is expanded about
-        q0, v0, a0, u = self.q[base], self.qd[base], self.qdd[base], self.jerk[k]
-        q = q0 + tau * (v0 + tau * (a0 / 2 + tau * u / 6))
-        qd = v0 + tau * (a0 + tau * u / 2)
-        qdd = a0 + u * tau
-        return q, qd, qdd, u
 
     def _pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Return (q, v, a, u), each (K − 1, n): every interval's cubic q + v σ + a σ²/2 + u σ³/6.
