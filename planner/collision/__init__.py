@@ -8,6 +8,18 @@ gradients. This package sits beside :mod:`planner.robots` and imports none of ``
 """
 
 from planner.collision.bodies import ArmGeometry, Body, SphereProxy
+from planner.collision.geometry import GeometrySource, load_geometry, mesh_is_convex, read_mesh
+from planner.collision.proxy import fit_proxy
 from planner.collision.shapes import Shape
 
-__all__ = ["Shape", "Body", "SphereProxy", "ArmGeometry"]
+__all__ = [
+    "Shape",
+    "Body",
+    "SphereProxy",
+    "ArmGeometry",
+    "GeometrySource",
+    "load_geometry",
+    "read_mesh",
+    "mesh_is_convex",
+    "fit_proxy",
+]

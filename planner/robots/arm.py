@@ -23,6 +23,7 @@ returns a new arm with other limits.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -40,6 +41,10 @@ from planner._checks import (
 )
 from planner.errors import InvalidInput
 from planner.kinematics.dh import DHTable
+
+if TYPE_CHECKING:
+    from planner.collision.bodies import ArmGeometry
+    from planner.collision.geometry import GeometrySource
 
 __all__ = ["Arm", "JointAxis"]
 
@@ -101,6 +106,10 @@ class Arm:
         (:func:`planner.robots.from_urdf` passes them). None: the arm states none. The
         controllers, the optimizer and the retiming use them as their default velocity
         bound.
+    geometry : ArmGeometry or GeometrySource, optional
+        The arm's collision geometry, or where to read it on first use of
+        :attr:`geometry` (:func:`planner.robots.from_urdf` passes a
+        :class:`~planner.collision.geometry.GeometrySource`). None: the arm has none.
 
     Attributes
     ----------
@@ -111,6 +120,9 @@ class Arm:
     v_max : ndarray (n,), read-only, or None
         Joint velocity limits [rad/s or m/s] when the arm has them.
     joint_names : tuple of str
+    geometry : ArmGeometry or None
+        Collision geometry (bodies, disabled pairs, sphere proxy), read on first access and
+        kept; None for an arm without any.
     """
 
     def __init__(
@@ -121,6 +133,7 @@ class Arm:
         name: str = "arm",
         dh: DHTable | None = None,
         v_max=None,
+        geometry: ArmGeometry | GeometrySource | None = None,
     ):
         if not isinstance(model, pin.Model):
             raise InvalidInput(f"model: expected a pinocchio.Model, got a {type(model).__name__}")
@@ -168,6 +181,7 @@ class Arm:
         self.lower, self.upper = _frozen(lower), _frozen(upper)
         self.v_max = None if v_max is None else _frozen(_velocity_limits(v_max, self.n))
         self.joint_names = tuple(model.names[j] for j in range(1, model.njoints))
+        self._geometry_source = _geometry_argument(geometry, self.n)
 
     def __repr__(self) -> str:
         """Return ``Arm('<name>', n=<joints>, tip='<tip frame>')``."""
@@ -178,6 +192,19 @@ class Arm:
         if key in self.__dict__:
             raise AttributeError(f"an Arm is immutable: {key!r} cannot be changed (see Arm.with_limits)")
         object.__setattr__(self, key, value)
+
+    @property
+    def geometry(self) -> ArmGeometry | None:
+        """The collision geometry (ArmGeometry), or None when the arm has none.
+
+        Read from its source on first access (meshes loaded, proxy fitted) and kept.
+        """
+        if "_geometry" not in self.__dict__:
+            source = self._geometry_source
+            loaded = source if source is None or not hasattr(source, "load") else source.load(self._model)
+            # kept once (a concurrent first access keeps the first): the Arm stays immutable
+            self.__dict__.setdefault("_geometry", loaded)
+        return self.__dict__["_geometry"]
 
     @property
     def model(self) -> pin.Model:
@@ -196,7 +223,14 @@ class Arm:
         model = pin.Model(self._model)
         model.lowerPositionLimit = np.array(lower)
         model.upperPositionLimit = np.array(upper)
-        return Arm(model, self.tip, name=self.name, dh=self.dh, v_max=self.v_max if v_max is ... else v_max)
+        return Arm(
+            model,
+            self.tip,
+            name=self.name,
+            dh=self.dh,
+            v_max=self.v_max if v_max is ... else v_max,
+            geometry=self.__dict__.get("_geometry", self._geometry_source),
+        )
 
     # -- numeric (Pinocchio) -------------------------------------------------------
     def check_q(self, q, name: str = "q") -> np.ndarray:
@@ -268,6 +302,23 @@ class Arm:
             T = ca.mtimes(T, ca.DM(joint.placement))
             T = ca.mtimes(T, _motion_symbolic(joint, q[j]))
         return ca.mtimes(T, ca.DM(self.tip_placement))
+
+
+def _geometry_argument(geometry, n: int):
+    """Check the ``geometry`` argument: None, an ArmGeometry on joints 0 … n, or a source to load."""
+    from planner.collision.bodies import ArmGeometry
+    from planner.collision.geometry import GeometrySource
+
+    if geometry is None or isinstance(geometry, GeometrySource):
+        return geometry
+    if not isinstance(geometry, ArmGeometry):
+        raise InvalidInput(
+            f"geometry: expected an ArmGeometry, a GeometrySource or None, got a {type(geometry).__name__}"
+        )
+    bad = [b.name for b in geometry.bodies if b.joint > n]
+    if bad:
+        raise InvalidInput(f"geometry: bodies {bad} are on a joint beyond the arm's {n} joints")
+    return geometry
 
 
 def _velocity_limits(value, n: int) -> np.ndarray:

@@ -7,6 +7,12 @@ coordinate per joint, so :func:`from_urdf` rebuilds the model with each such joi
 replaced by a bounded revolute joint of the same axis and placement, with the range
 ``continuous_range`` (default [−π, π]): the joint angle q maps to the original
 coordinates (cos q, sin q), so the FK and Jacobians are those of the URDF.
+
+Collision geometry (:mod:`planner.collision.geometry`): the arm remembers its URDF (and the
+``srdf=`` and ``spheres=`` files) and reads the links' collision shapes the first time
+``arm.geometry`` is used, fitting the sphere proxy then, so that the many callers who only need
+the kinematics never pay for meshes. Passing ``srdf=`` or ``spheres=`` asks for the geometry,
+so it is read (and checked) at once.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ import pinocchio as pin
 
 from planner._checks import MAX_MAGNITUDE, as_label, as_path, as_vector
 from planner._silence import silenced
+from planner.collision.geometry import GeometrySource
 from planner.errors import InvalidInput
 from planner.robots.arm import Arm
 
@@ -106,7 +113,7 @@ def _check_range(continuous_range) -> tuple[float, float]:
     return lo, hi
 
 
-def from_urdf(path, *, tip: str, continuous_range=CONTINUOUS_RANGE) -> Arm:
+def from_urdf(path, *, tip: str, srdf=None, spheres=None, continuous_range=CONTINUOUS_RANGE) -> Arm:
     """Load the chain from the URDF root to frame ``tip``; joint limits from the URDF.
 
     Joints not on the path to ``tip`` are locked at zero (``pin.buildReducedModel``).
@@ -119,6 +126,11 @@ def from_urdf(path, *, tip: str, continuous_range=CONTINUOUS_RANGE) -> Arm:
         The URDF file.
     tip : str
         Name of the frame (link or joint) whose pose is the hand pose.
+    srdf : str or os.PathLike, optional
+        The arm's SRDF: its ``disable_collisions`` pairs are never checked.
+    spheres : str or os.PathLike, optional
+        A spherized URDF of the same arm: its spheres seed the collision proxy (checked and
+        grown until they contain the exact shapes). Without it the proxy is fitted.
     continuous_range : (float, float)
         Range [rad] given to every ``continuous`` joint on the chain, which is loaded as
         a revolute joint q ∈ [lo, hi]. Default [−π, π], the shortest range on which every
@@ -130,7 +142,10 @@ def from_urdf(path, *, tip: str, continuous_range=CONTINUOUS_RANGE) -> Arm:
     InvalidInput
         Missing or malformed file, unknown tip frame, a tip without a joint before it,
         a joint without finite limits, a bad ``continuous_range``, a joint type an
-        :class:`Arm` does not support.
+        :class:`Arm` does not support; with ``srdf`` or ``spheres``, anything
+        :func:`planner.collision.geometry.load_geometry` refuses (missing meshes, malformed
+        or mismatched files). Without them, those errors come on first use of
+        ``arm.geometry``.
     """
     lo, hi = _check_range(continuous_range)
     path = as_path(path, "path")
@@ -163,7 +178,11 @@ def from_urdf(path, *, tip: str, continuous_range=CONTINUOUS_RANGE) -> Arm:
     if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
         raise InvalidInput(f"{path}: every joint on the chain to {tip!r} needs finite limits lower < upper")
     name = model.name if model.name and model.name.isprintable() else os.path.basename(path)
-    return Arm(model, tip, name=name[:256] or "urdf", v_max=_velocity_limits(model))
+    source = GeometrySource.of(path, srdf=srdf, spheres=spheres)
+    arm = Arm(model, tip, name=name[:256] or "urdf", v_max=_velocity_limits(model), geometry=source)
+    if srdf is not None or spheres is not None:
+        arm.geometry  # noqa: B018 - read now: the files were given to be used, so check them now
+    return arm
 
 
 def _velocity_limits(model: pin.Model) -> np.ndarray | None:
