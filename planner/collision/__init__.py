@@ -8,6 +8,7 @@ gradients. This package sits beside :mod:`planner.robots` and imports none of ``
 """
 
 from planner.collision.bodies import ArmGeometry, Body, SphereProxy
+from planner.collision.scene import Scene, SceneObject
 from planner.collision.shapes import Shape
 
-__all__ = ["Shape", "Body", "SphereProxy", "ArmGeometry"]
+__all__ = ["Shape", "Body", "SphereProxy", "ArmGeometry", "Scene", "SceneObject"]

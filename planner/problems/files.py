@@ -27,6 +27,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 if TYPE_CHECKING:  # not imported at load: the robots import pinocchio
+    from planner.collision import Scene
     from planner.robots import Arm
 
 __all__ = ["Problem", "Controller", "load", "MODES", "EXPECT_KEYS"]
@@ -77,8 +78,9 @@ class Problem:
     ``switches`` [(step, target)], ``perturbations`` [(step, Δq (n,))], ``follow_poses``
     (N, 4, 4) and ``follow_dt`` [s] for a follow problem, ``steps`` (VITE horizon), ``dt``
     [s per step], ``controllers`` [:class:`Controller`], ``v_max``, ``a_max`` (n,) or
-    ``None``, ``optimizer`` (knots, cost, duration or None, reference), and
-    ``expect`` {row name: {key: value}}.
+    ``None``, ``optimizer`` (knots, cost, duration or None, reference),
+    ``expect`` {row name: {key: value}}, and ``scene`` (the ``[scene]`` table's
+    :class:`~planner.collision.Scene`, or ``None``).
     """
 
     name: str
@@ -99,6 +101,7 @@ class Problem:
     a_max: np.ndarray | None
     optimizer: dict
     expect: dict
+    scene: Scene | None = None
 
     @property
     def final_target(self) -> np.ndarray:
@@ -726,6 +729,7 @@ _ROOT_KEYS = {
     "optimizer",
     "expect",
     "sweep",
+    "scene",
 }
 _VITE_KEYS = {"steps", "dt", "alpha", "beta", "gamma", "w_x", "w_theta", "projection", "go", "go_time"}
 _OPTIMIZER_KEYS = {"knots", "cost", "duration", "reference", "joint_weight"}
@@ -900,6 +904,15 @@ def _rows(names: list[str], follow_poses, v_max) -> set[str]:
     return rows
 
 
+def _scene(root: _Table) -> Scene | None:
+    """[scene]: the obstacles (planner.collision.scene_table), or None without the table."""
+    if not root.has("scene"):
+        return None
+    from planner.collision import Scene
+
+    return Scene.from_table(root.raw("scene"), path=root.path)
+
+
 def load(path) -> Problem:
     """Read and validate the problem file ``path``.
 
@@ -934,6 +947,7 @@ def load(path) -> Problem:
     expect = _expect(root, _rows(names, follow_poses, v_max))
     if root.has("sweep"):
         root.table("sweep")  # a table; its content is read and validated by planner.sweep.check.read_spec
+    scene = _scene(root)
     root.done(_ROOT_KEYS)
     return Problem(
         name=name,
@@ -954,4 +968,5 @@ def load(path) -> Problem:
         a_max=a_max,
         optimizer=optimizer,
         expect=expect,
+        scene=scene,
     )

@@ -1,0 +1,235 @@
+"""The ``[scene]`` table of a problem file → :class:`~planner.collision.Scene`.
+
+Schema (units: metres, degrees for ``rpy_deg``; file names relative to the problem file;
+documented for users in ``problems/README.md`` and ``docs/collision.md``)::
+
+    [scene]
+    moveit = "scene0001.yaml"        # optional: a MoveIt PlanningScene YAML file
+    base_frames = ["world"]          # optional: its frames meaning the arm's base frame
+    allowed = [["table", "panda_link0"]]   # optional: pairs never checked
+
+    [[scene.box]]                    # one table per object; every object has a unique name
+    name = "table"
+    size = [1.0, 0.8, 0.04]          # full extents x, y, z [m]
+    position = [0.5, 0.0, -0.02]     # centre [m], in the arm's base frame
+    rpy_deg = [0, 0, 0]              # or quaternion = [x, y, z, w]; default: no rotation
+
+    [[scene.sphere]]      name, radius, position
+    [[scene.cylinder]]    name, radius, length (along the local z axis), position, rpy_deg | quaternion
+    [[scene.capsule]]     (as a cylinder: the points within radius of the axis segment)
+    [[scene.mesh]]        name, file (STL, OBJ, DAE, ... read by assimp), scale = 1 or [sx, sy, sz],
+                          position, rpy_deg | quaternion
+
+``rpy_deg`` = [roll, pitch, yaw] gives R = Rz(yaw)·Ry(pitch)·Rx(roll), as ``[target]``. The
+objects of the ``moveit`` file come first, then the tables' in the order box, sphere,
+cylinder, capsule, mesh; ``allowed`` adds to the file's allowed collision matrix. Every
+mistake is one :class:`~planner.errors.ProblemFileError` line in the problem loader's form,
+``"<file>: key 'scene.box[0].size': expected ..."``.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from planner._checks import MAX_LENGTH, MAX_PATH_LENGTH, MIN_LENGTH, as_label, check_number, check_positive
+from planner.collision.quaternion import rotation
+from planner.collision.scene import MAX_ALLOWED_PAIRS, MAX_OBJECTS, Scene, SceneObject
+from planner.collision.shapes import MAX_MESH_FACES, MAX_MESH_VERTICES, Shape
+from planner.errors import InvalidInput
+
+if TYPE_CHECKING:
+    from planner.problems.files import _Table
+
+__all__ = ["read_table", "MAX_MESH_FILE_BYTES"]
+
+#: Largest mesh file read [bytes] (a collision mesh is kilobytes to a few megabytes).
+MAX_MESH_FILE_BYTES = 100_000_000
+
+_KINDS = ("box", "sphere", "cylinder", "capsule", "mesh")
+_POSE_KEYS = {"name", "position", "rpy_deg", "quaternion"}
+_KEYS = {
+    "box": {"size"},
+    "sphere": {"radius"},
+    "cylinder": {"radius", "length"},
+    "capsule": {"radius", "length"},
+    "mesh": {"file", "scale"},
+}
+
+
+def _length(t: _Table, key: str) -> float:
+    return t.number(key, required=True, positive=True, minimum=MIN_LENGTH, maximum=MAX_LENGTH)
+
+
+def _lengths(t: _Table, key: str, n: int, *, default: float | None = None) -> np.ndarray:
+    """Return ``n`` lengths [m] in [MIN_LENGTH, MAX_LENGTH].
+
+    With ``default``: optional, and one number stands for all ``n``.
+    """
+    value = t.raw(key, default, required=default is None)
+    if default is not None and (
+        value is default or (isinstance(value, (int, float)) and not isinstance(value, bool))
+    ):
+        arr = np.full(n, t.check(t.dotted(key), check_number, value))
+    else:
+        arr = t.vector(key, n, required=True)
+    for x in arr:
+        t.check(t.dotted(key), check_positive, x, min=MIN_LENGTH, max=MAX_LENGTH)
+    return arr
+
+
+def _pose(t: _Table) -> np.ndarray:
+    """Return the (4, 4) pose of ``position`` and ``rpy_deg`` or ``quaternion`` (at most one)."""
+    from planner.problems.files import _rpy
+
+    p = t.vector("position", 3, required=True)
+    for x in p:
+        t.check(t.dotted("position"), check_number, x, min=-MAX_LENGTH, max=MAX_LENGTH)
+    T = np.eye(4)
+    T[:3, 3] = p
+    if t.has("rpy_deg") and t.has("quaternion"):
+        t.fail(t.dotted("rpy_deg"), "", reason="give 'rpy_deg' or 'quaternion', not both")
+    if t.has("rpy_deg"):
+        T[:3, :3] = _rpy(t.vector("rpy_deg", 3))
+    elif t.has("quaternion"):
+        T[:3, :3] = t.check(t.dotted("quaternion"), rotation, t.vector("quaternion", 4))
+    return T
+
+
+def _mesh_file(t: _Table, key: str, file: str, base: str | None) -> str:
+    """Return the path of the mesh ``file`` (relative to ``base``'s folder), which must exist."""
+    full = file if os.path.isabs(file) or base is None else os.path.join(os.path.dirname(base), file)
+    if not os.path.isfile(full):
+        where = "paths are relative to the problem file" if base is not None else "no problem file given"
+        t.fail(key, "", reason=f"mesh file not found: {full} ({where})")
+    size = os.path.getsize(full)
+    if size > MAX_MESH_FILE_BYTES:
+        t.fail(key, "", reason=f"mesh file {full}: {size} bytes, more than the {MAX_MESH_FILE_BYTES} read")
+    return full
+
+
+def _coal_message(exc: Exception) -> str:
+    """Return the lines of coal's multi-line exception text that say what went wrong, as one line."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    start = next((i for i, ln in enumerate(lines) if ln.startswith("message:")), None)
+    if start is None:
+        return " ".join(lines) or type(exc).__name__
+    kept = [lines[start][len("message:") :].strip()]
+    kept += [ln for ln in lines[start + 1 :] if not ln.startswith("Hint:")][:2]
+    return " ".join(kept)
+
+
+def _read_mesh(t: _Table, key: str, full: str, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return (vertices (V, 3) [m] scaled, triangles (F, 3)) of a mesh file, read by coal's assimp loader."""
+    import coal
+
+    from planner._silence import silenced
+
+    try:
+        with silenced():
+            model = coal.MeshLoader().load(full, np.asarray(scale, dtype=float))
+    except Exception as exc:  # coal reports every assimp failure as a C++ exception
+        t.fail(key, "", reason=f"cannot read mesh file {full}: {_coal_message(exc)}")
+    if model.num_vertices > MAX_MESH_VERTICES or model.num_tris > MAX_MESH_FACES:
+        t.fail(
+            key,
+            "",
+            reason=f"mesh file {full}: {model.num_vertices} vertices and {model.num_tris} triangles, "
+            f"more than the {MAX_MESH_VERTICES} and {MAX_MESH_FACES} read",
+        )
+    V = np.array(model.vertices(), dtype=float).reshape(-1, 3)
+    F = np.array([[tri[0], tri[1], tri[2]] for tri in (model.tri_indices(i) for i in range(model.num_tris))])
+    return V, F.reshape(-1, 3).astype(np.int64)
+
+
+def _shape(t: _Table, kind: str, name: str, base: str | None) -> Shape:
+    """Return the one shape of a ``[[scene.<kind>]]`` table."""
+    T = _pose(t)
+    if kind == "box":
+        return Shape("box", tuple(_lengths(t, "size", 3)), T, name)
+    if kind == "sphere":
+        return Shape("sphere", (_length(t, "radius"),), T, name)
+    if kind in ("cylinder", "capsule"):
+        return Shape(kind, (_length(t, "radius"), _length(t, "length")), T, name)
+    file = t.string("file", required=True, max_length=MAX_PATH_LENGTH)
+    scale = _lengths(t, "scale", 3, default=1.0)
+    full = _mesh_file(t, t.dotted("file"), file, base)
+    V, F = _read_mesh(t, t.dotted("file"), full, scale)
+    try:
+        return Shape.mesh(V, F, pose=T, name=name)
+    except InvalidInput as exc:
+        t.fail(t.dotted("file"), "", reason=f"mesh file {full}: {exc}")
+
+
+def _allowed(t: _Table) -> set[tuple[str, str]]:
+    """Return the ``allowed`` pairs (sorted name tuples)."""
+    raw = t.raw("allowed", [])
+    if not isinstance(raw, list) or len(raw) > MAX_ALLOWED_PAIRS:
+        t.fail(t.dotted("allowed"), "a list of name pairs [[a, b], ...]", raw)
+    pairs = set()
+    for i, pair in enumerate(raw):
+        key = f"{t.dotted('allowed')}[{i}]"
+        if not isinstance(pair, list) or len(pair) != 2 or pair[0] == pair[1]:
+            t.fail(key, "a pair of two different names [a, b]", pair)
+        a, b = (t.check(key, as_label, x) for x in pair)
+        pairs.add((a, b) if a < b else (b, a))
+    return pairs
+
+
+def read_table(data, *, path=None) -> Scene:
+    """Return the Scene of a problem file's ``[scene]`` table (``data``: the parsed table).
+
+    Parameters
+    ----------
+    data : dict
+        The table, as TOML parsed it (schema: the module docstring).
+    path : str, optional
+        The problem file: relative file names are resolved against its folder, and messages
+        start with it.
+
+    Raises
+    ------
+    ProblemFileError
+        One line naming the file and the dotted key (``scene.box[0].size``); a MoveIt file's
+        own mistakes name that file and its key path.
+    """
+    from planner.problems.files import _Table
+
+    base = None if path is None else os.fspath(path)
+    t = _Table(data, base or "<scene table>", "scene")
+    objects: list[SceneObject] = []
+    owner: dict[str, str] = {}
+    allowed: set[tuple[str, str]] = set()
+    moveit = t.string("moveit", None, max_length=MAX_PATH_LENGTH)
+    frames = t.raw("base_frames", None)
+    if frames is not None and moveit is None:
+        t.fail(t.dotted("base_frames"), "", reason="base_frames applies to the 'moveit' file: give one")
+    if moveit is not None:
+        if frames is not None and (
+            not isinstance(frames, list) or not all(isinstance(x, str) for x in frames)
+        ):
+            t.fail(t.dotted("base_frames"), "a list of frame names", frames)
+        full = (
+            moveit if os.path.isabs(moveit) or base is None else os.path.join(os.path.dirname(base), moveit)
+        )
+        if not os.path.isfile(full):
+            t.fail(t.dotted("moveit"), "", reason=f"MoveIt scene file not found: {full}")
+        scene = Scene.from_moveit(full, base_frames=tuple(frames) if frames is not None else ("world",))
+        objects.extend(scene.objects)
+        owner.update({o.name: f"an object of {moveit}" for o in scene.objects})
+        allowed |= scene.allowed
+    for kind in _KINDS:
+        for sub in t.tables(kind, cap=MAX_OBJECTS):
+            name = sub.check(sub.dotted("name"), as_label, sub.raw("name", required=True))
+            if name in owner:
+                sub.fail(sub.dotted("name"), "", reason=f"the name {name!r} is already {owner[name]}'s")
+            owner[name] = sub.key
+            objects.append(SceneObject(name, (_shape(sub, kind, name, base),)))
+            sub.done(_POSE_KEYS | _KEYS[kind])
+            if len(objects) > MAX_OBJECTS:
+                sub.fail(sub.key, "", reason=f"more than {MAX_OBJECTS} objects in the scene")
+    allowed |= _allowed(t)
+    t.done({"moveit", "base_frames", "allowed", *_KINDS})
+    return Scene(tuple(objects), allowed=allowed)
