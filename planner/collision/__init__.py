@@ -10,6 +10,7 @@ gradients. This package sits beside :mod:`planner.robots` and imports none of ``
 from planner.collision.bodies import ArmGeometry, Body, SphereProxy
 from planner.collision.geometry import GeometrySource, load_geometry, mesh_is_convex, read_mesh
 from planner.collision.proxy import fit_proxy
+from planner.collision.scene import Scene, SceneObject
 from planner.collision.shapes import Shape
 
 __all__ = [
@@ -22,4 +23,6 @@ __all__ = [
     "read_mesh",
     "mesh_is_convex",
     "fit_proxy",
+    "Scene",
+    "SceneObject",
 ]
