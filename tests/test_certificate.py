@@ -36,13 +36,6 @@ class Pair(NamedTuple):
     names: tuple[str, str]
 
 
-class GeometricArm:
-    """An Arm with its collision geometry (the interface certify reads: n, joints, geometry)."""
-
-    def __init__(self, arm: Arm, geometry: ArmGeometry):
-        self.arm, self.n, self.joints, self.geometry = arm, arm.n, arm.joints, geometry
-
-
 def _frames_pin(arm: Arm, q: np.ndarray, model=None, data=None) -> np.ndarray:
     """Joint frame poses (n + 1, 4, 4), frame 0 the base, from Pinocchio."""
     if model is None:
@@ -84,8 +77,9 @@ def _sphere_box(center: np.ndarray, radius: float, box: Shape) -> np.ndarray:
 class AnalyticModel:
     """The certificate's model interface with exact closed-form distances (spheres, boxes)."""
 
-    def __init__(self, arm: Arm, geometry: ArmGeometry, objects: list[Shape], *, margin: float = 0.0):
-        self.arm = GeometricArm(arm, geometry)
+    def __init__(self, arm: Arm, objects: list[Shape], *, margin: float = 0.0):
+        geometry = arm.geometry
+        self.arm = arm
         self._pin = arm.model
         self._data = self._pin.createData()
         self.objects, self.margin = objects, margin
@@ -123,15 +117,15 @@ class AnalyticModel:
         return out
 
     def pair_lower_bounds(self, q):
-        return self.distances(_frames_pin(self.arm.arm, np.asarray(q), self._pin, self._data)[None])[0]
+        return self.distances(_frames_pin(self.arm, np.asarray(q), self._pin, self._data)[None])[0]
 
     def clearance(self, Q: np.ndarray) -> np.ndarray:
         """Exact clearance (M,) at configurations (M, n), by the NumPy FK."""
-        return self.distances(_frames_np(self.arm.arm, Q)).min(axis=1)
+        return self.distances(_frames_np(self.arm, Q)).min(axis=1)
 
 
 def _arm(prismatic: bool = False) -> tuple[Arm, ArmGeometry]:
-    """Three joints (z, y, y; or z, prismatic x, y) with sphere bodies on frames 0 … 3."""
+    """(arm, its geometry): joints z, y, y (or z, prismatic x, y), sphere bodies on frames 0 … 3."""
     if prismatic:
         model = pin.Model()
         parent = model.addJoint(0, pin.JointModelRZ(), pin.SE3(np.eye(3), np.array([0, 0, 0.2])), "j1")
@@ -159,7 +153,6 @@ def _arm(prismatic: bool = False) -> tuple[Arm, ArmGeometry]:
             ("j3", np.array([0.4, 0, 0]), y),
         ]
         model = model_from_axes(joints, np.full(3, -3.0), np.full(3, 3.0), tip_offset=np.array([0.3, 0, 0]))
-    arm = Arm(model, "tip" if prismatic else "hand", name="test3")
 
     def at(*xyz):
         T = np.eye(4)
@@ -173,7 +166,8 @@ def _arm(prismatic: bool = False) -> tuple[Arm, ArmGeometry]:
         Body("fore", 3, tuple(Shape.sphere(0.04, pose=at(x, 0.01, 0)) for x in (0.1, 0.2, 0.3))),
     )
     disabled = {frozenset(p) for p in (("base", "shoulder"), ("shoulder", "upper"), ("upper", "fore"))}
-    return arm, ArmGeometry(bodies, frozenset(disabled))
+    geometry = ArmGeometry(bodies, frozenset(disabled))
+    return Arm(model, "tip" if prismatic else "hand", name="test3", geometry=geometry), geometry
 
 
 def _box(rng, center, size) -> Shape:
@@ -217,7 +211,7 @@ def test_displacement_weights_bound_every_point_speed(prismatic):
     configurations within the box the weights are given.
     """
     arm, geometry = _arm(prismatic)
-    model = AnalyticModel(arm, geometry, [Shape.sphere(0.1, pose=np.eye(4), name="ball")])
+    model = AnalyticModel(arm, [Shape.sphere(0.1, pose=np.eye(4), name="ball")])
     rng = np.random.default_rng(1)
     low, high = arm.lower.copy(), arm.upper.copy()
     W = displacement_weights(model, low, high)
@@ -304,7 +298,7 @@ def test_ok_means_no_contact_at_10_khz_and_the_bound_is_never_above_the_minimum(
     """
     rng = np.random.default_rng(seed)
     arm, geometry = _arm(prismatic)
-    model = AnalyticModel(arm, geometry, _scene(rng, int(rng.integers(1, 4))), margin=margin)
+    model = AnalyticModel(arm, _scene(rng, int(rng.integers(1, 4))), margin=margin)
     traj = _cubic_motion(rng, arm, 1.0, 6) if cubic else _sampled_motion(rng, arm, 1.0, 6)
     cert = certify(model, traj, tol=2e-3)
     dense, refined, clearance = _true_minimum(model, traj)
@@ -342,7 +336,7 @@ def test_a_box_thinner_than_a_sample_step_is_refused():
     angle = 0.75  # a radial plate 0.35 … 0.75 m out, between the samples at θ1 = 0.5 and 1.0
     center = [0.55 * np.cos(angle), 0.55 * np.sin(angle), 0.3]
     plate = Shape.box(0.4, 0.004, 0.3, pose=_rotz(_at(center), angle), name="plate")
-    model = AnalyticModel(arm, geometry, [plate], margin=0.0)
+    model = AnalyticModel(arm, [plate], margin=0.0)
     t = np.linspace(0.0, 1.0, 5)
     q = np.column_stack([-1.0 + 2.0 * t, np.full(5, 0.0), np.full(5, 0.0)])
     traj = pl.Trajectory(t, q)
@@ -378,7 +372,7 @@ def test_min_clearance_of_a_closed_form_pass():
     """
     arm, geometry = _arm()
     ball_center = np.array([0.6, 0.55, 0.3])
-    model = AnalyticModel(arm, geometry, [Shape.sphere(0.05, pose=_at(ball_center), name="ball")], margin=0.0)
+    model = AnalyticModel(arm, [Shape.sphere(0.05, pose=_at(ball_center), name="ball")], margin=0.0)
     t = np.linspace(0.0, 1.0, 3)
     traj = pl.Trajectory(t, np.column_stack([-0.5 + 1.5 * t, np.zeros(3), np.zeros(3)]))  # a line in θ1
     moving = []  # (planar position at q = 0, radius): the upper and fore spheres
@@ -408,7 +402,7 @@ def test_min_clearance_of_a_closed_form_pass():
 def test_edge_cases():
     arm, geometry = _arm()
     ball = Shape.sphere(0.05, pose=_at([0.5, 0.0, 0.3]), name="ball")
-    model = AnalyticModel(arm, geometry, [ball], margin=0.0)
+    model = AnalyticModel(arm, [ball], margin=0.0)
     # starting in contact: refused at the start
     inside = pl.Trajectory([0.0, 1.0], [[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]])
     cert = certify(model, inside)
@@ -425,7 +419,8 @@ def test_edge_cases():
     assert not cert.ok and cert.min_clearance == -np.inf and "cap of 1" in cert.reason
     assert cert.t_fail == 0.0 and cert.evaluations == 1
     # no pairs: nothing to prove
-    empty = AnalyticModel(arm, ArmGeometry((Body("base", 0, ()),)), [])
+    bare = Arm(arm.model, arm.tip, geometry=ArmGeometry((Body("base", 0, ()),)))
+    empty = AnalyticModel(bare, [])
     cert = certify(empty, moving)
     assert cert.ok and cert.min_clearance == np.inf and cert.evaluations == 0
 
@@ -437,7 +432,7 @@ def test_a_grazing_motion_is_refused():
     rho = np.hypot(0.7, 0.01)
     margin = 0.01
     ball = Shape.sphere(0.05, pose=_at([rho + 0.04 + 0.05 + margin, 0.0, 0.3]), name="ball")
-    model = AnalyticModel(arm, geometry, [ball], margin=margin)
+    model = AnalyticModel(arm, [ball], margin=margin)
     traj = pl.Trajectory([0.0, 1.0], [[-0.3, 0.0, 0.0], [0.3, 0.0, 0.0]])
     cert = certify(model, traj, max_evaluations=20_000)
     assert not cert.ok
@@ -449,7 +444,7 @@ def test_a_grazing_motion_is_refused():
 
 def test_bad_input():
     arm, geometry = _arm()
-    model = AnalyticModel(arm, geometry, [Shape.sphere(0.05, pose=_at([0.5, 0.0, 0.3]), name="ball")])
+    model = AnalyticModel(arm, [Shape.sphere(0.05, pose=_at([0.5, 0.0, 0.3]), name="ball")])
     traj = pl.Trajectory([0.0, 1.0], [[2.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     with pytest.raises(pl.InvalidInput, match="^model: expected a planner.collision.CollisionModel"):
         certify(object(), traj)
@@ -468,4 +463,4 @@ def test_bad_input():
             return np.full(len(self.pairs), np.nan)
 
     with pytest.raises(pl.SolverError, match="pair_lower_bounds at t = 0 s"):
-        certify(Broken(arm, geometry, model.objects), traj)
+        certify(Broken(arm, model.objects), traj)

@@ -73,3 +73,17 @@ def test_the_solution_is_the_trajectory_layers_knot_states():
     from planner.trajopt.transcription import Solution
 
     assert issubclass(Solution, KnotStates)
+
+
+def test_the_collision_layer_imports_nothing_above_it():
+    """planner.collision (its certificate included) calls no ik, control, trajopt or timing."""
+    folder = os.path.join(ROOT, "collision")
+    for name in sorted(os.listdir(folder)):
+        if name.endswith(".py"):
+            used = _imports(os.path.join(folder, name), top_level_only=False)
+            above = sorted(
+                m
+                for m in used
+                if m.startswith(("planner.ik", "planner.control", "planner.trajopt", "planner.timing"))
+            )
+            assert not above, (name, above)

@@ -8,6 +8,7 @@ gradients. This package sits beside :mod:`planner.robots` and imports none of ``
 """
 
 from planner.collision.bodies import ArmGeometry, Body, SphereProxy
+from planner.collision.certificate import Certificate, certify
 from planner.collision.geometry import GeometrySource, load_geometry, mesh_is_convex, read_mesh
 from planner.collision.proxy import fit_proxy
 from planner.collision.scene import Scene, SceneObject
@@ -25,4 +26,6 @@ __all__ = [
     "fit_proxy",
     "Scene",
     "SceneObject",
+    "Certificate",
+    "certify",
 ]
