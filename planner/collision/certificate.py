@@ -281,6 +281,7 @@ class _Sweep:
         chunks = np.array_split(self.grid, -(-self.grid.size // 100_000))
         self.V = np.concatenate([p.variation(chunk) for chunk in chunks])  # (G, n)
         self.slack = _TV_ABS * (1.0 + self.V[-1])  # (n,)
+        self._gallop = (1 << np.arange(int(self.grid.size).bit_length() + 1)) - 1  # 0, 1, 3, 7, …
         self.best = math.inf  # the smallest clearance bound evaluated at a time
         self.failed: float | None = None
         self.reason = ""
@@ -310,46 +311,51 @@ class _Sweep:
         e = int(np.argmin(both))
         return _Window(a, b, la, lb, Va, Vb, float(both[e]), e)
 
+    def fitting(self, Va: np.ndarray, budget: np.ndarray, Vc: np.ndarray) -> int:
+        """Return how many leading rows of Vc (V at increasing times) keep every U_e ≤ budget_e."""
+        U = (np.maximum(Vc - Va, 0.0) * (1.0 + _TV_REL) + self.slack) @ self.W.T  # (k, E)
+        ok = np.all(U <= budget, axis=1)
+        return ok.size if ok.all() else int(np.argmin(ok))
+
     def reach(self, a: float, Va: np.ndarray, budget: np.ndarray) -> tuple[float, np.ndarray]:
         """Return the latest b found with W TV(a, b) ≤ budget, and V(b); (a, V(a)) when none is.
 
-        The test is monotone in b. Galloping then bisection over the grid of V; inside the
-        first grid cell after a, halvings of the cell and then 16 equal steps, with exact V.
+        The test is monotone in b. Over the grid of V: the points 1, 2, 4, … cells after a,
+        then 64 evenly spaced between the last that fits and the next, until adjacent; inside
+        the first cell after a, 47 halvings of it and 16 equal steps, with the exact V.
         """
         grid, V = self.grid, self.V
-
-        def fits(Vb) -> bool:
-            return bool(np.all(self.drop(Va, Vb) <= budget))
-
-        g = int(np.searchsorted(grid, a, side="right"))
-        if g >= grid.size:
+        g, last = int(np.searchsorted(grid, a, side="right")), grid.size - 1
+        if g > last:
             return a, Va
-        if fits(V[g]):
-            step, last = 1, grid.size - 1
-            while g + step <= last and fits(V[g + step]):
-                g, step = g + step, 2 * step
-            hi = min(g + step, last + 1)  # g fits; hi does not (or is past the end)
-            while hi - g > 1:
-                mid = (g + hi) // 2
-                g, hi = (mid, hi) if fits(V[mid]) else (g, mid)
-            return float(grid[g]), V[g]
+        idx = g + self._gallop[self._gallop <= last - g]
+        if idx[-1] < last:
+            idx = np.r_[idx, last]
+        k = self.fitting(Va, budget, V[idx])
+        if k:
+            lo, hi = int(idx[k - 1]), int(idx[k]) if k < idx.size else last + 1
+            while hi - lo > 1:
+                gap = hi - lo - 1  # the indices strictly between, 64 of them evenly at most
+                mid = lo + 1 + (np.arange(min(gap, 64)) * gap) // min(gap, 64)
+                kk = self.fitting(Va, budget, V[mid])
+                lo, hi = (int(mid[kk - 1]) if kk else lo), (int(mid[kk]) if kk < mid.size else hi)
+            return float(grid[lo]), V[lo]
         end = float(grid[g])
-        halves = a + (end - a) * 0.5 ** np.arange(1, 48)  # decreasing
-        halves = halves[halves > a]
-        first = (
-            next((i for i, v in enumerate(self.p.variation(halves)) if fits(v)), None)
-            if halves.size
-            else None
-        )
-        if first is None:
+        times = a + (end - a) * 0.5 ** np.arange(47, 0, -1)
+        times = times[times > a]
+        Vt = self.p.variation(times) if times.size else V[:0]
+        k = self.fitting(Va, budget, Vt)
+        if k == 0:
             return a, Va
-        lo, hi_t = float(halves[first]), end if first == 0 else float(halves[first - 1])
-        steps = np.linspace(lo, hi_t, 18)[1:-1]
-        Vs = self.p.variation(steps)
-        fitting = [i for i, v in enumerate(Vs) if fits(v)]
-        if not fitting:
-            return lo, self.p.variation(lo)
-        return float(steps[fitting[-1]]), Vs[fitting[-1]]
+        found, Vfound = float(times[k - 1]), Vt[k - 1]
+        steps = np.linspace(found, float(times[k]) if k < times.size else end, 18)[1:-1]
+        steps = steps[steps > found]
+        if steps.size:
+            Vs = self.p.variation(steps)
+            k = self.fitting(Va, budget, Vs)
+            if k:
+                return float(steps[k - 1]), Vs[k - 1]
+        return found, Vfound
 
     def fail(self, t: float, why: str) -> None:
         """Record the first failure (time and reason)."""
