@@ -116,7 +116,7 @@ class AnalyticModel:
             out[:, e] = np.min(d, axis=0)
         return out
 
-    def pair_lower_bounds(self, q):
+    def pair_lower_bounds(self, q, *, threshold=None):
         return self.distances(_frames_pin(self.arm, np.asarray(q), self._pin, self._data)[None])[0]
 
     def clearance(self, Q: np.ndarray) -> np.ndarray:
@@ -425,6 +425,21 @@ def test_edge_cases():
     assert cert.ok and cert.min_clearance == np.inf and cert.evaluations == 0
 
 
+def test_pairs_near_the_margin_are_asked_for_exactly():
+    """The model is asked with threshold = margin + exact_within (its cheap bounds above it)."""
+    arm, _ = _arm()
+    seen = []
+
+    class Recording(AnalyticModel):
+        def pair_lower_bounds(self, q, *, threshold=None):
+            seen.append(threshold)
+            return super().pair_lower_bounds(q)
+
+    model = Recording(arm, [Shape.sphere(0.05, pose=_at([0.5, 0.0, 0.3]), name="ball")], margin=0.005)
+    certify(model, pl.Trajectory([0.0, 1.0], [[2.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), exact_within=0.03)
+    assert seen and set(seen) == {0.035}
+
+
 def test_a_grazing_motion_is_refused():
     """The tip sphere's circle touches the ball tangentially at the margin: nothing provable."""
     arm, geometry = _arm()
@@ -457,9 +472,11 @@ def test_bad_input():
             certify(model, traj, tol=bad)
     with pytest.raises(pl.InvalidInput, match="^max_evaluations"):
         certify(model, traj, max_evaluations=0)
+    with pytest.raises(pl.InvalidInput, match=r"^exact_within \[m\]"):
+        certify(model, traj, exact_within=-0.01)
 
     class Broken(AnalyticModel):
-        def pair_lower_bounds(self, q):
+        def pair_lower_bounds(self, q, *, threshold=None):
             return np.full(len(self.pairs), np.nan)
 
     with pytest.raises(pl.SolverError, match="pair_lower_bounds at t = 0 s"):

@@ -33,12 +33,21 @@ from __future__ import annotations
 
 import heapq
 import math
+import weakref
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
-from planner._checks import MAX_LENGTH, MIN_TOL, as_vector, check_count, check_instance, check_positive
+from planner._checks import (
+    MAX_LENGTH,
+    MIN_TOL,
+    as_vector,
+    check_count,
+    check_instance,
+    check_number,
+    check_positive,
+)
 from planner.collision.bodies import ArmGeometry
 from planner.errors import InvalidInput, SolverError
 from planner.trajectory import Trajectory
@@ -178,11 +187,26 @@ def _extent(shape, projector: np.ndarray) -> float:
 
 
 def _reach(arm, geometry: ArmGeometry, stroke: np.ndarray) -> np.ndarray:
-    """R (bodies, n): R[B, j − 1] = R_{j,B} of :func:`displacement_weights` for j ≤ m_B, else 0."""
+    """R (bodies, n): R[B, j − 1] = R_{j,B} of :func:`displacement_weights` for j ≤ m_B, else 0.
+
+    The part that depends on the geometry alone is computed once per arm (cached while the
+    arm lives); the prismatic strokes (n,) [m] are added to it.
+    """
+    key = (id(geometry), stroke.shape[0])
+    cached = _REACH.get(arm)
+    if cached is None or cached[0] != key:
+        cached = (key, *_static_reach(arm, geometry))
+        _REACH[arm] = cached
+    _, fixed, strokes = cached
+    return fixed + strokes @ stroke
+
+
+def _static_reach(arm, geometry: ArmGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """(R without the prismatic strokes (bodies, n), which strokes add to each entry (bodies, n, n))."""
     n = arm.n
     offsets = np.array([np.linalg.norm(joint.placement[:3, 3]) for joint in arm.joints])
     prismatic = np.array([not joint.revolute for joint in arm.joints])
-    R = np.zeros((len(geometry.bodies), n))
+    R, strokes = np.zeros((len(geometry.bodies), n)), np.zeros((len(geometry.bodies), n, n))
     eye = np.eye(3)
     for B, body in enumerate(geometry.bodies):
         m = body.joint
@@ -201,25 +225,32 @@ def _reach(arm, geometry: ArmGeometry, stroke: np.ndarray) -> np.ndarray:
                 R[B, j - 1] = max(_extent(s, P) for s in body.shapes)
                 continue
             o_next = arm.joints[j].placement[:3, 3]
-            later = float(np.sum(offsets[j + 1 : m])) + float(np.sum(stroke[j:m][prismatic[j:m]]))
-            R[B, j - 1] = float(np.linalg.norm(P @ o_next)) + later + extent
-    return R
+            R[B, j - 1] = float(np.linalg.norm(P @ o_next)) + float(np.sum(offsets[j + 1 : m])) + extent
+            strokes[B, j - 1, j:m] = prismatic[j:m]  # the prismatic joints j + 1 … m (1-based)
+    return R, strokes
 
 
-def certify(model, trajectory, *, tol: float = 1e-3, max_evaluations: int = 100_000) -> Certificate:
+#: The geometry part of :func:`_reach` of each live arm.
+_REACH: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def certify(
+    model, trajectory, *, tol: float = 1e-3, exact_within: float = 0.02, max_evaluations: int = 100_000
+) -> Certificate:
     """Prove the exact clearance of a motion ≥ the model's margin at every time, or refuse.
 
     Conservative advancement over ``trajectory.at(t)`` (module docstring; the proof in
     ``docs/collision.md``, "Certificate"): windows [a, b] covering [t_0, t_{N−1}], on each a
     proven lower bound min_e max((ℓ_e(a) + ℓ_e(b) − U_e) / 2, max(ℓ_e(a), ℓ_e(b)) − U_e) with
-    ℓ_e = ``model.pair_lower_bounds(q)`` [m] and U_e = Σ_j W[e, j] TV_j(a, b)
+    ℓ_e = ``model.pair_lower_bounds(q, threshold=margin + exact_within)`` [m] and U_e = Σ_j W[e, j] TV_j(a, b)
     (:func:`displacement_weights`; TV exact, enlarged by a relative 10⁻⁹ for rounding).
 
     Parameters
     ----------
     model : CollisionModel
         The exact model: ``arm`` (n joints, ``geometry``), ``margin`` [m], ``pairs``,
-        ``pair_lower_bounds(q) -> (E,)``.
+        ``pair_lower_bounds(q, threshold=) -> (E,)`` (a pair whose cheap bound is below the
+        threshold is measured exactly).
     trajectory : Trajectory
         n joints; its :attr:`~planner.Trajectory.polynomial` is the motion certified.
     tol : float
@@ -227,6 +258,10 @@ def certify(model, trajectory, *, tol: float = 1e-3, max_evaluations: int = 100_
         near the smallest bound are split until it is within tol of the smallest clearance
         bound evaluated, and each window loses at most max(tol, half the start's excess over
         the margin).
+    exact_within : float
+        [m] Pairs whose cheap (proxy) bound is within this of the margin are measured on the
+        exact geometry at every evaluation (in [0, ``MAX_LENGTH``]): a proxy bound that stays
+        near the margin where the exact distance does not would stop the sweep.
     max_evaluations : int
         Cap on the calls of ``pair_lower_bounds`` (1 … ``MAX_EVALUATIONS``); reached before
         the end, the motion is refused there (``min_clearance`` −inf).
@@ -238,7 +273,8 @@ def certify(model, trajectory, *, tol: float = 1e-3, max_evaluations: int = 100_
     Raises
     ------
     InvalidInput
-        Not a CollisionModel or a Trajectory, joints that differ, tol or the cap out of range.
+        Not a CollisionModel or a Trajectory, joints that differ, tol, exact_within or the cap
+        out of range.
     SolverError
         ``pair_lower_bounds`` returned something other than E finite numbers.
     """
@@ -247,6 +283,7 @@ def certify(model, trajectory, *, tol: float = 1e-3, max_evaluations: int = 100_
     if trajectory.n != arm.n:
         raise InvalidInput(f"trajectory: expected {arm.n} joints (the model's arm), got {trajectory.n}")
     tol = check_positive(tol, "tol [m]", min=MIN_TOL, max=MAX_LENGTH)
+    exact_within = check_number(exact_within, "exact_within [m]", min=0.0, max=MAX_LENGTH)
     cap = check_count(max_evaluations, "max_evaluations", min=1, cap=MAX_EVALUATIONS)
     margin = float(model.margin)
     p = trajectory.polynomial
@@ -255,7 +292,7 @@ def certify(model, trajectory, *, tol: float = 1e-3, max_evaluations: int = 100_
         return Certificate(True, math.inf, None, margin, tol, 0, span, np.array([math.inf]), None, "")
     low, high = p.ranges()
     W = displacement_weights(model, low.min(axis=0), high.max(axis=0))
-    return _Sweep(model, p, W, margin, tol, cap).run()
+    return _Sweep(model, p, W, margin, tol, cap, threshold=margin + exact_within).run()
 
 
 class _Window(NamedTuple):
@@ -274,8 +311,9 @@ class _Window(NamedTuple):
 class _Sweep:
     """The forward sweep and the refinement of :func:`certify` (the state of one certificate)."""
 
-    def __init__(self, model, p, W: np.ndarray, margin: float, tol: float, cap: int):
+    def __init__(self, model, p, W: np.ndarray, margin: float, tol: float, cap: int, *, threshold: float):
         self.model, self.p, self.W, self.margin, self.tol, self.cap = model, p, W, margin, tol, cap
+        self.threshold = threshold
         self.evaluations = 0
         self.grid = np.union1d(np.linspace(p.start, p.end, _GRID + 1), p.breaks)
         chunks = np.array_split(self.grid, -(-self.grid.size // 100_000))
@@ -290,7 +328,7 @@ class _Sweep:
     def bounds(self, t: float) -> np.ndarray:
         """ℓ(q(t)) (E,) from the model, checked (SolverError)."""
         self.evaluations += 1
-        out = np.asarray(self.model.pair_lower_bounds(self.p(t)))
+        out = np.asarray(self.model.pair_lower_bounds(self.p(t), threshold=self.threshold))
         if out.shape != (self.W.shape[0],) or out.dtype.kind != "f" or not np.all(np.isfinite(out)):
             raise SolverError(
                 f"model.pair_lower_bounds at t = {t:.9g} s: expected {self.W.shape[0]} finite "
@@ -330,7 +368,7 @@ class _Sweep:
             return a, Va
         idx = g + self._gallop[self._gallop <= last - g]
         if idx[-1] < last:
-            idx = np.r_[idx, last]
+            idx = np.append(idx, last)
         k = self.fitting(Va, budget, V[idx])
         if k:
             lo, hi = int(idx[k - 1]), int(idx[k]) if k < idx.size else last + 1
@@ -375,6 +413,7 @@ class _Sweep:
         p, margin, tol = self.p, self.margin, self.tol
         a, la, Va = p.start, self.bounds(p.start), self.V[0]
         windows: list[_Window] = []
+        lowest = math.inf  # the lowest window bound yet
         while True:
             c, worst = float(la.min()), int(np.argmin(la))
             if c < margin:
@@ -387,7 +426,10 @@ class _Sweep:
                 if not windows:  # a motion of one time
                     windows.append(self.window(a, a, la, la, Va, Va))
                 break
-            target = max(margin, c - max(tol, 0.5 * (c - margin))) if self.failed is None else c - tol
+            if self.failed is None:  # keep above the margin, losing at most half the excess
+                target = max(margin, c - max(tol, 0.5 * (c - margin)))
+            else:  # past a failure: a bound, losing at most half the excess over the lowest yet
+                target = c - max(tol, 0.5 * (c - min(margin, lowest)))
             b, Vb = self.reach(a, Va, la - target)
             if b - a < MIN_WINDOW and b < p.end:
                 self.fail(
@@ -404,6 +446,7 @@ class _Sweep:
                 return self.certificate(windows, stopped=True)
             lb = self.bounds(b)
             windows.append(self.window(a, b, la, lb, Va, Vb))
+            lowest = min(lowest, windows[-1].bound)
             a, la, Va = b, lb, Vb
         return self.certificate(self.refine(windows), stopped=False)
 
