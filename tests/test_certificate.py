@@ -437,7 +437,7 @@ def test_pairs_near_the_margin_are_asked_for_exactly():
 
     model = Recording(arm, [Shape.sphere(0.05, pose=_at([0.5, 0.0, 0.3]), name="ball")], margin=0.005)
     certify(model, pl.Trajectory([0.0, 1.0], [[2.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), exact_within=0.03)
-    assert seen and set(seen) == {0.035}
+    assert seen and set(seen) == {0.005 + 0.03}
 
 
 def test_a_grazing_motion_is_refused():
