@@ -165,10 +165,10 @@ class PiecewisePolynomial:
             t not a finite number or 1-D array, or outside [b_0, b_S]; ν not an integer ≥ 0.
         """
         nu = check_count(nu, "nu (derivative order)", min=0, cap=MAX_DEGREE + 1)
-        times = self._checked(t)
+        times, scalar = self._checked(t)
         k = self.piece_of(times)
         out = _horner(self.taylor[nu:, k], (times - self.origins[k])[:, None], self.n)
-        return out[0] if np.ndim(t) == 0 else out
+        return out[0] if scalar else out
 
     def piece_of(self, t) -> np.ndarray:
         """Return the index k (M,) of the piece evaluated at each time t (M,) [s].
@@ -176,7 +176,7 @@ class PiecewisePolynomial:
         k = max{k : b_k ≤ t}, clipped to 0 … S − 1 (t is not checked).
         """
         k = np.searchsorted(self.breaks, np.asarray(t, dtype=float), side="right") - 1
-        return np.clip(k, 0, self.pieces - 1)
+        return np.minimum(np.maximum(k, 0), self.pieces - 1)
 
     def derivative(self, nu: int = 1) -> PiecewisePolynomial:
         """Return p^{(ν)} as a PiecewisePolynomial of degree max(d − ν, 0).
@@ -232,8 +232,9 @@ class PiecewisePolynomial:
         -------
         ndarray (n,) for a number t, else (M, n) [unit].
         """
-        out = self._variation(self._checked(t))
-        return out[0] if np.ndim(t) == 0 else out
+        times, scalar = self._checked(t)
+        out = self._variation(times)
+        return out[0] if scalar else out
 
     def _variation(self, times: np.ndarray) -> np.ndarray:
         """V at checked times (M,): (M, n) (:meth:`variation`)."""
@@ -241,7 +242,7 @@ class PiecewisePolynomial:
         s = (times - self.origins[k])[:, None]  # (M, 1)
         points, values, cumulative, before = self._variation_table
         below = np.sum(points[:, k] <= s[None], axis=0) - 1  # (M, n): the last partition point ≤ σ
-        below = np.clip(below, 0, points.shape[0] - 1)
+        below = np.minimum(np.maximum(below, 0), points.shape[0] - 1)
         j = np.arange(self.n)[None, :]
         last = values[below, k[:, None], j]
         here = _horner(self.taylor[:, k], s, self.n)
@@ -267,24 +268,27 @@ class PiecewisePolynomial:
         InvalidInput
             A time outside [b_0, b_S], shapes that differ, or a > b.
         """
-        ta, tb = self._checked(a), self._checked(b)
+        (ta, scalar_a), (tb, scalar_b) = self._checked(a), self._checked(b)
         if ta.shape != tb.shape:
             raise InvalidInput(f"a, b [s]: expected times of the same shape, got {ta.shape} and {tb.shape}")
         if np.any(ta > tb):
             i = int(np.flatnonzero(ta > tb)[0])
             raise InvalidInput(f"a, b [s]: expected a ≤ b, got a = {ta[i]:.9g} > b = {tb[i]:.9g}")
         tv = np.maximum(self._variation(tb) - self._variation(ta), 0.0)
-        return tv[0] if np.ndim(a) == 0 and np.ndim(b) == 0 else tv
+        return tv[0] if scalar_a and scalar_b else tv
 
-    def _checked(self, t) -> np.ndarray:
+    def _checked(self, t) -> tuple[np.ndarray, bool]:
+        """Return (t as checked times (M,), whether t was a number), else InvalidInput."""
+        if isinstance(t, float) and self.breaks[0] <= t <= self.breaks[-1]:  # the common case, fast
+            return np.array([t]), True
         name = f"t [s] (within [{self.start:.9g}, {self.end:.9g}])"
         if np.ndim(t) == 0:
-            return np.array([check_number(t, name, min=self.start, max=self.end)])
+            return np.array([check_number(t, name, min=self.start, max=self.end)]), True
         times = as_matrix(t, (-1,), "t [s]", cap=MAX_SAMPLES)
         bad = times[(times < self.start) | (times > self.end)]
         if bad.size:
             raise InvalidInput(f"{name}: got {bad[0]:.9g}")
-        return times
+        return times, False
 
     @property
     def _lo(self) -> np.ndarray:

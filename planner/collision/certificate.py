@@ -325,10 +325,11 @@ class _Sweep:
         self.reason = ""
 
     # -- pieces ----------------------------------------------------------------------------
-    def bounds(self, t: float) -> np.ndarray:
-        """ℓ(q(t)) (E,) from the model, checked (SolverError)."""
+    def bounds(self, t: float, q: np.ndarray | None = None) -> np.ndarray:
+        """ℓ(q(t)) (E,) from the model, checked (SolverError); q(t) when already evaluated."""
         self.evaluations += 1
-        out = np.asarray(self.model.pair_lower_bounds(self.p(t), threshold=self.threshold))
+        q = self.p(t) if q is None else q
+        out = np.asarray(self.model.pair_lower_bounds(q, threshold=self.threshold))
         if out.shape != (self.W.shape[0],) or out.dtype.kind != "f" or not np.all(np.isfinite(out)):
             raise SolverError(
                 f"model.pair_lower_bounds at t = {t:.9g} s: expected {self.W.shape[0]} finite "
@@ -453,22 +454,35 @@ class _Sweep:
     def refine(self, windows: list[_Window]) -> list[_Window]:
         """Split the windows of smallest bound at their middle until min bound ≥ best − tol (or the cap).
 
-        A half keeps its parent's bound when its own is lower (both hold on it).
+        Up to 64 windows a round (their middles evaluated together); a half keeps its parent's
+        bound when its own is lower (both hold on it).
         """
         heap = [(w.bound, i, w) for i, w in enumerate(windows)]
         heapq.heapify(heap)
-        done, count = [], len(heap)
+        done: list[_Window] = []
+        count = len(heap)
         while heap and heap[0][0] < self.best - self.tol and self.evaluations < self.cap:
-            w = heapq.heappop(heap)[2]
-            if w.b - w.a < 2 * MIN_WINDOW:
-                done.append(w)
+            batch: list[_Window] = []
+            while (
+                heap
+                and heap[0][0] < self.best - self.tol
+                and len(batch) < min(64, self.cap - self.evaluations)
+            ):
+                w = heapq.heappop(heap)[2]
+                (batch if w.b - w.a >= 2 * MIN_WINDOW else done).append(w)
+            if not batch:
                 continue
-            m = 0.5 * (w.a + w.b)
-            lm, Vm = self.bounds(m), self.p.variation(m)
-            for half in (self.window(w.a, m, w.la, lm, w.Va, Vm), self.window(m, w.b, lm, w.lb, Vm, w.Vb)):
-                kept = half if half.bound >= w.bound else half._replace(bound=w.bound, pair=w.pair)
-                heapq.heappush(heap, (kept.bound, count, kept))
-                count += 1
+            mids = np.array([0.5 * (w.a + w.b) for w in batch])
+            Q, Vm = self.p(mids), self.p.variation(mids)
+            for w, m, q, vm in zip(batch, mids, Q, Vm, strict=True):
+                lm = self.bounds(float(m), q)
+                for half in (
+                    self.window(w.a, m, w.la, lm, w.Va, vm),
+                    self.window(m, w.b, lm, w.lb, vm, w.Vb),
+                ):
+                    kept = half if half.bound >= w.bound else half._replace(bound=w.bound, pair=w.pair)
+                    heapq.heappush(heap, (kept.bound, count, kept))
+                    count += 1
         return done + [entry[2] for entry in heap]
 
     def certificate(self, windows: list[_Window], *, stopped: bool) -> Certificate:
