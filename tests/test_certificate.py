@@ -302,14 +302,15 @@ def test_ok_means_no_contact_at_10_khz_and_the_bound_is_never_above_the_minimum(
     traj = _cubic_motion(rng, arm, 1.0, 6) if cubic else _sampled_motion(rng, arm, 1.0, 6)
     cert = certify(model, traj, tol=2e-3)
     dense, refined, clearance = _true_minimum(model, traj)
-    assert cert.min_clearance <= refined + 1e-12
+    assert cert.min_clearance <= max(refined, 0.0) + 1e-12  # the clearance is unsigned: 0 in contact
     # tight: within tol of the minimum, less the 10 kHz sampling error (the fastest point's
     # speed, bounded by the weights, over half a step; 2× for the speed between the samples)
     t = np.linspace(traj.t[0], traj.t[-1], len(clearance))
     low, high = traj.polynomial.ranges()
     W = displacement_weights(model, low.min(axis=0), high.max(axis=0))
     speed = float(np.max(np.abs(traj.at(t)[1]) @ W.T))
-    assert cert.min_clearance >= dense - cert.tol - 2 * speed * 0.5e-4
+    if cert.min_clearance > 0:  # a bound ≤ 0 (contact not excluded) ends the sweep: no tightness
+        assert cert.min_clearance >= dense - cert.tol - 2 * speed * 0.5e-4
     if cert.ok:
         assert np.all(clearance >= margin), float(clearance.min())
         assert cert.t_fail is None and cert.reason == ""
@@ -320,7 +321,8 @@ def test_ok_means_no_contact_at_10_khz_and_the_bound_is_never_above_the_minimum(
 
 def _check_windows(cert: Certificate, traj: pl.Trajectory) -> None:
     w = cert.windows
-    assert w[0, 0] == traj.t[0] and w[-1, 1] == traj.t[-1]
+    assert w[0, 0] == traj.t[0]
+    assert w[-1, 1] == traj.t[-1] or cert.min_clearance <= 0  # to the end, or stopped at a bound ≤ 0
     np.testing.assert_array_equal(w[1:, 0], w[:-1, 1])  # contiguous
     assert np.all(w[:, 1] >= w[:, 0])
     assert cert.min_clearance == cert.window_bounds.min()
@@ -350,7 +352,7 @@ def test_a_box_thinner_than_a_sample_step_is_refused():
     assert not cert.ok
     assert cert.t_fail is not None and cert.t_fail <= first_contact
     assert "plate" in cert.reason
-    assert cert.min_clearance <= refined
+    assert cert.min_clearance <= 0.0
 
 
 def _rotz(T, angle):

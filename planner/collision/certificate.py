@@ -67,6 +67,10 @@ MAX_EVALUATIONS = 10_000_000
 _TV_REL = 1e-9
 _TV_ABS = 1e-12
 
+#: Past a failure the windows may lose this many tol (the verdict is made; the refinement then
+#: brings the smallest bound within tol of the smallest evaluated).
+_AFTER_FAILURE = 10.0
+
 #: Grid of the total variation for the window search: this many cells over the motion, plus
 #: the polynomial's breaks.
 _GRID = 4096
@@ -81,9 +85,12 @@ class Certificate:
     ok : bool
         True when the exact clearance is proven ≥ ``margin`` at every time of the motion.
     min_clearance : float
-        [m] A proven lower bound on the exact clearance (the smallest distance of the model's
-        exact pairs) over the whole continuous motion ``trajectory.at(t)``, t ∈ [t_0, t_{N−1}];
-        −inf when the sweep stopped at the evaluation cap before the end. +inf without pairs.
+        [m] A proven lower bound on the exact clearance (the smallest distance between the
+        shapes of the model's exact pairs, 0 where they touch or overlap) over the whole
+        continuous motion ``trajectory.at(t)``, t ∈ [t_0, t_{N−1}]. A value ≤ 0 says that
+        contact is not excluded: the sweep stops there (the clearance is never below 0, so
+        nothing lower needs proving). −inf when the sweep stopped at the evaluation cap before
+        the end; +inf without pairs.
     t_fail : float or None
         [s] The first time at which the bound fails (below the margin, or not carried past
         it); None when ok.
@@ -95,7 +102,8 @@ class Certificate:
     evaluations : int
         Calls of ``pair_lower_bounds``.
     windows : ndarray (W, 2)
-        [s] The windows [a, b], in time order, contiguous from t_0 to t_{N−1} (to the cap).
+        [s] The windows [a, b], in time order, contiguous from t_0 to t_{N−1} (or to where the
+        sweep stopped: the cap, or a bound ≤ 0).
     window_bounds : ndarray (W,)
         [m] The proven lower bound on the clearance over each window.
     pair : int or None
@@ -423,14 +431,19 @@ class _Sweep:
                     f"at t = {a:.9g} s the clearance bound of {self.describe(worst)} is {c:.6g} m, "
                     f"below the margin {margin:g} m",
                 )
+            if self.failed is not None and min(lowest, c) <= 0.0:  # contact is not excluded, and
+                # the clearance (an unsigned distance) is never below 0: nothing lower to prove
+                if c < lowest:
+                    windows.append(self.window(a, a, la, la, Va, Va))
+                return self.certificate(windows, stopped=False)
             if a >= p.end:
                 if not windows:  # a motion of one time
                     windows.append(self.window(a, a, la, la, Va, Va))
                 break
             if self.failed is None:  # keep above the margin, losing at most half the excess
                 target = max(margin, c - max(tol, 0.5 * (c - margin)))
-            else:  # past a failure: a bound, losing at most half the excess over the lowest yet
-                target = c - max(tol, 0.5 * (c - min(margin, lowest)))
+            else:  # past a failure: a bound only, coarser (10 tol), refined where lowest
+                target = c - max(_AFTER_FAILURE * tol, 0.5 * (c - min(margin, lowest)))
             b, Vb = self.reach(a, Va, la - target)
             if b - a < MIN_WINDOW and b < p.end:
                 self.fail(
