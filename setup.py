@@ -1,9 +1,10 @@
 """Build step for the hand-written C kernels (everything else is in pyproject.toml).
 
 The searches of the closed-form IKs (``planner/ik/armar/theta1_search.c``,
-``planner/ik/panda/q7_search.c``, ``planner/ik/srs/srs_search.c``) and the bounded
-Levenberg–Marquardt of the numeric IK (``planner/ik/numeric_lm.c``) are built into the
-package as plain shared libraries (``_<name>*.so`` beside the source, loaded
+``planner/ik/panda/q7_search.c``, ``planner/ik/srs/srs_search.c``), the bounded
+Levenberg–Marquardt of the numeric IK (``planner/ik/numeric_lm.c``) and the proxy distances of
+the collision model (``planner/collision/distance.c``) are built into the package as plain
+shared libraries (``_<name>*.so`` beside the source, loaded
 with ctypes by :func:`planner._native.load_library`), so a wheel carries them and a
 machine without a C compiler at run time still runs the compiled paths. Each library also gets
 ``<name>_source_sha256()`` (``planner/_build_hash.c``), the SHA-256 of the source it was
@@ -17,15 +18,17 @@ import hashlib
 
 from setuptools import Extension, setup
 
-KERNELS = [
-    "planner/ik/armar/theta1_search.c",
-    "planner/ik/panda/q7_search.c",
-    "planner/ik/srs/srs_search.c",
-    "planner/ik/numeric_lm.c",
-]
+# Each kernel with its optimization level (the one its loader compiles with at first use).
+KERNELS = {
+    "planner/ik/armar/theta1_search.c": "-O2",
+    "planner/ik/panda/q7_search.c": "-O2",
+    "planner/ik/srs/srs_search.c": "-O2",
+    "planner/ik/numeric_lm.c": "-O2",
+    "planner/collision/distance.c": "-O3",
+}
 
 
-def kernel(source: str) -> Extension:
+def kernel(source: str, level: str) -> Extension:
     folder, file = source.rsplit("/", 1)
     name = file[: -len(".c")]
     with open(source, "rb") as fh:
@@ -33,7 +36,7 @@ def kernel(source: str) -> Extension:
     return Extension(
         f"{folder.replace('/', '.')}._{name}",
         sources=[source, "planner/_build_hash.c"],
-        extra_compile_args=["-O2", "-fno-math-errno"],
+        extra_compile_args=[level, "-fno-math-errno"],
         define_macros=[
             ("PLANNER_SOURCE_SHA256", f'"{digest}"'),
             ("PLANNER_HASH_FUNCTION", f"{name}_source_sha256"),
@@ -42,4 +45,4 @@ def kernel(source: str) -> Extension:
     )
 
 
-setup(ext_modules=[kernel(source) for source in KERNELS])
+setup(ext_modules=[kernel(source, level) for source, level in KERNELS.items()])

@@ -1,0 +1,795 @@
+"""Proxy signed distances and their Jacobians: the kernel's layout, NumPy reference and loader.
+
+The proxy of an arm is a set of spheres (centre c_s fixed in the frame of joint j_s, radius
+r_s). Its **proxy pairs** are of two kinds:
+
+* **world** (sphere s, solid k of the scene): d = φ_k(c_s) − r_s, with φ_k the signed distance
+  of a point to the solid k (negative inside): exact for boxes, spheres, cylinders and
+  capsules; for a mesh, φ of its convex hull (which contains the mesh, so d never exceeds the
+  distance to the mesh itself);
+* **self** (spheres s, t of two bodies the exact model checks against each other):
+  d = ‖c_s − c_t‖ − r_s − r_t.
+
+Where d > 0 it is the distance between the ball and the solid (or the two balls); d ≤ 0 means
+they overlap. The Jacobian row is
+
+    ∂d/∂q = n_kᵀ J_c(s)              (world),         n = ∇φ_k(c_s), a unit vector,
+    ∂d/∂q = nᵀ (J_c(s) − J_c(t))     (self),          n = (c_s − c_t) / ‖c_s − c_t‖,
+
+with the point Jacobian of a centre J_c = [u_1 × (c − o_1), …, u_j × (c − o_j), 0, …] for
+revolute joints (u_i the joint axis and o_i its origin in the base frame; prismatic joints
+give the column u_i), zero beyond the sphere's own joint.
+
+Every φ here is the signed distance function of a convex solid, hence a convex function of the
+point (so d is convex in the centres). It is differentiable except on a set of measure zero;
+there the code returns the gradient of one of the smooth pieces meeting at the point, which is
+a subgradient of φ (so nᵀ J_c δq never exceeds the one-sided derivative of d along δq, and it
+equals it for the directions pointing into that piece):
+
+* box, point inside: the normal of the nearest face; on a tie (a medial plane inside the box)
+  the face of the first axis among the nearest (x before y before z); sign + when the
+  coordinate is 0;
+* cylinder, inside: the side's radial normal when the side is at least as near as a cap; on the
+  axis (ρ = 0) the radial direction is the cylinder's local x axis;
+* sphere or capsule with the point on the centre or axis segment: the shape's local x axis;
+* two coincident sphere centres: the base frame's z axis;
+* convex hull, inside: the normal of the nearest facet plane (the first on a tie).
+
+A box, cylinder or hull point outside has a unique nearest point: φ is differentiable there.
+
+The compiled kernel (``distance.c``) does the same in C and also screens configurations for
+:meth:`~planner.collision.CollisionModel.in_collision`: an exact pair whose proxy minimum is ≥
+the margin is free (the spheres contain the exact shapes); one where a *witness point* (a vertex
+of a mesh, a corner of a box: a point of the body's solid) lies closer than margin − 1e-6 m
+(:data:`PROOF_TOL`) to a solid of the other side is in contact; the rest are left to the exact
+model. Without a C compiler (or with ``PLANNER_COMPILE=0``) :class:`Kernel` runs the NumPy
+functions of this module, which compute the same values.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner._checks import MAX_MAGNITUDE
+from planner._native import compile_enabled, load_library
+from planner.collision.shapes import Shape
+from planner.errors import InvalidInput
+
+__all__ = [
+    "KIND_CODES",
+    "PROOF_TOL",
+    "Solid",
+    "Layout",
+    "Kernel",
+    "solid_of",
+    "witness_points",
+    "cloud",
+    "point_distances",
+    "kinematics",
+    "signed_distances",
+    "pair_minima",
+    "screen",
+    "library",
+]
+
+SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "distance.c")
+_FLAGS = "-O3 -fno-math-errno -fPIC -shared"
+_LIBRARY: list = []  # [] before the first attempt, then [CDLL or None]
+
+#: The codes of the solid kinds in the kernel.
+KIND_CODES = {"box": 0, "sphere": 1, "cylinder": 2, "capsule": 3, "hull": 4}
+
+#: [m] a witness point proves a contact when its signed distance is below margin − PROOF_TOL
+#: (a band wider than coal's GJK tolerance, so that the proof and coal never disagree).
+PROOF_TOL = 1e-6
+
+_X = np.array([1.0, 0.0, 0.0])
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True, eq=False)
+class Solid:
+    """A convex solid fixed in one frame of the arm (0: the base, for the world's shapes).
+
+    Attributes
+    ----------
+    kind : str
+        ``"box"``, ``"sphere"``, ``"cylinder"``, ``"capsule"`` or ``"hull"``.
+    joint : int
+        The frame (0 … n).
+    pose : ndarray (4, 4)
+        The solid's frame in that frame.
+    dims : ndarray (3,)
+        Box: half sizes; sphere: (r, 0, 0); cylinder and capsule: (r, half length, 0) [m].
+    planes : ndarray (H, 4) or None
+        Hull: unit normals ν and offsets β, ν·x + β ≤ 0 inside (solid frame).
+    triangles : ndarray (T, 3, 3) or None
+        Hull: its boundary triangles (solid frame).
+    exact : bool
+        True when the solid is the shape itself (a primitive or a convex mesh), False when it
+        is the convex hull of a non-convex mesh (a stand-in for the proxy only).
+    """
+
+    kind: str
+    joint: int
+    pose: np.ndarray
+    dims: np.ndarray
+    planes: np.ndarray | None = None
+    triangles: np.ndarray | None = None
+    exact: bool = True
+
+
+def _hull(vertices: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Facet planes (H, 4) and boundary triangles (T, 3, 3) of the convex hull of the vertices."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(vertices)
+    except (QhullError, ValueError):
+        raise InvalidInput(
+            f"{name}: the mesh's convex hull has no volume (a flat or degenerate mesh): give it a thickness"
+        ) from None
+    planes = np.ascontiguousarray(hull.equations, dtype=float)
+    return planes, np.ascontiguousarray(vertices[hull.simplices], dtype=float)
+
+
+def solid_of(shape: Shape, joint: int) -> Solid:
+    """Return the solid of a shape placed in frame ``joint``.
+
+    A mesh becomes its convex hull (``exact`` only when the mesh is convex).
+    """
+    if shape.kind == "box":
+        dims = 0.5 * np.array(shape.dims)
+    elif shape.kind == "sphere":
+        dims = np.array([shape.dims[0], 0.0, 0.0])
+    elif shape.kind in ("cylinder", "capsule"):
+        dims = np.array([shape.dims[0], 0.5 * shape.dims[1], 0.0])
+    else:
+        assert shape.vertices is not None  # a mesh (checked by Shape)
+        planes, triangles = _hull(np.asarray(shape.vertices), shape.name)
+        return Solid("hull", joint, shape.pose, np.zeros(3), planes, triangles, bool(shape.convex))
+    return Solid(shape.kind, joint, shape.pose, dims)
+
+
+def _parts(faces: np.ndarray, count: int) -> list[int]:
+    """One vertex of each connected part of a triangle mesh (vertices joined by its edges)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    a = faces[:, [0, 1, 2]].ravel()
+    b = faces[:, [1, 2, 0]].ravel()
+    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(count, count))
+    _, label = connected_components(graph, directed=False)
+    used = np.unique(faces)
+    _, first = np.unique(label[used], return_index=True)
+    return sorted(int(v) for v in used[first])
+
+
+def witness_points(shape: Shape) -> tuple[np.ndarray, int]:
+    """Points (m, 3) of the shape's solid in its owner's frame, and how many lead as probes.
+
+    The probes (first) are one point of each connected part of the shape: a part that lies
+    inside another solid without touching its surface has its probe inside. Mesh: the vertices
+    of its triangles (points of its surface, the exact model's solid), a vertex of each part
+    first; box: the centre, then the 8 corners; sphere: the centre, then the 6 poles;
+    cylinder: the centre, the two cap centres and 8 points on each rim; capsule: the centre,
+    the two segment ends and the 4 points at ±r on x and y about each.
+    """
+    if shape.kind == "mesh":
+        assert shape.vertices is not None and shape.faces is not None
+        V, F = np.asarray(shape.vertices), np.asarray(shape.faces)
+        probes = _parts(F, len(V))
+        rest = np.setdiff1d(np.unique(F), probes)
+        local = V[np.concatenate([probes, rest]).astype(np.int64)]
+        count = len(probes)
+    else:
+        count = 1
+        if shape.kind == "box":
+            h = 0.5 * np.array(shape.dims)
+            corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+            local = np.vstack([np.zeros((1, 3)), corners * h])
+        elif shape.kind == "sphere":
+            r = shape.dims[0]
+            local = np.vstack([np.zeros((1, 3)), r * np.eye(3), -r * np.eye(3)])
+        elif shape.kind == "cylinder":
+            r, h = shape.dims[0], 0.5 * shape.dims[1]
+            ang = np.linspace(0.0, 2 * np.pi, 8, endpoint=False)
+            rim = np.column_stack([r * np.cos(ang), r * np.sin(ang), np.zeros(8)])
+            local = np.vstack([[[0, 0, 0], [0, 0, h], [0, 0, -h]], rim + [0, 0, h], rim - [0, 0, h]])
+        else:
+            r, h = shape.dims[0], 0.5 * shape.dims[1]
+            ends = np.array([[0, 0, h], [0, 0, -h]], float)
+            ring = np.array([[r, 0, 0], [-r, 0, 0], [0, r, 0], [0, -r, 0]], float)
+            local = np.vstack([np.zeros((1, 3)), ends, *(e + ring for e in ends)])
+    P = shape.pose
+    return np.asarray(local, float) @ P[:3, :3].T + P[:3, 3], count
+
+
+def cloud(shapes) -> tuple[np.ndarray, int]:
+    """Return the witness points (m, 3) of several shapes, all their probes first, and the probe count."""
+    parts = [witness_points(s) for s in shapes]
+    probes = [p[:k] for p, k in parts]
+    rest = [p[k:] for p, k in parts]
+    return np.vstack([np.zeros((0, 3)), *probes, *rest]), sum(k for _, k in parts)
+
+
+def _ball(points: np.ndarray) -> np.ndarray:
+    """Return (centre, radius) (4,) of a ball holding the points: the box centre, the farthest point."""
+    if not len(points):
+        return np.array([0.0, 0.0, 0.0, -np.inf])  # no point: never within reach
+    centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
+    return np.append(centre, np.max(np.linalg.norm(points - centre, axis=1)))
+
+
+def _reach(solid: Solid) -> float:
+    """Return the radius [m] of a ball about the solid's origin that holds it."""
+    if solid.kind == "hull":
+        assert solid.triangles is not None
+        return float(np.max(np.linalg.norm(solid.triangles.reshape(-1, 3), axis=1)))
+    r, h = solid.dims[0], solid.dims[1]
+    radius = {"box": np.linalg.norm(solid.dims), "sphere": r, "cylinder": np.hypot(r, h), "capsule": r + h}
+    return float(radius[solid.kind])
+
+
+def _pose12(T: np.ndarray) -> np.ndarray:
+    return np.concatenate([np.asarray(T)[:3, :3].ravel(), np.asarray(T)[:3, 3]])
+
+
+class _Model(ctypes.Structure):
+    """The C ``Model`` of distance.c (field for field)."""
+
+    _p = ctypes.c_void_p
+    _i = ctypes.c_int
+    _fields_ = [
+        ("n", _i),
+        ("placement", _p),
+        ("axis", _p),
+        ("revolute", _p),
+        ("n_spheres", _i),
+        ("sphere_joint", _p),
+        ("sphere_center", _p),
+        ("sphere_radius", _p),
+        ("n_solids", _i),
+        ("solid_kind", _p),
+        ("solid_joint", _p),
+        ("solid_pose", _p),
+        ("solid_dims", _p),
+        ("solid_hull", _p),
+        ("planes", _p),
+        ("triangles", _p),
+        ("n_pairs", _i),
+        ("pair_a", _p),
+        ("pair_b", _p),
+        ("pair_self", _p),
+        ("pair_rows", _p),
+        ("pair_sign", _p),
+        ("n_exact", _i),
+        ("exact_proxy", _p),
+        ("exact_test", _p),
+        ("test_cloud", _p),
+        ("test_solid", _p),
+        ("test_inner", _p),
+        ("n_clouds", _i),
+        ("cloud_joint", _p),
+        ("cloud_points", _p),
+        ("cloud_probes", _p),
+        ("cloud_ball", _p),
+        ("solid_ball", _p),
+        ("points", _p),
+    ]
+
+
+def _ints(values) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(values, dtype=np.int32).ravel())
+
+
+def _floats(values, width: int) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(values, dtype=float).reshape(-1, width))
+
+
+class Layout:
+    """Everything the kernel reads, packed: the chain, the spheres, the solids, the pairs.
+
+    Parameters
+    ----------
+    joints : sequence of planner.robots.JointAxis
+        The arm's joints (``Arm.joints``): placement M_j (4, 4), unit axis u_j, revolute flag.
+    sphere_joint, sphere_center, sphere_radius : (S,), (S, 3), (S,)
+        The proxy spheres: frame (0 … n), centre in that frame [m], radius [m].
+    solids : sequence of Solid
+        The world's solids (frame 0), then the arm's exact solids (for the witness tests).
+    pairs : (P, 3) int
+        The proxy pairs: (self flag, sphere a, solid or sphere b), grouped by exact pair.
+    exact_proxy : (E + 1,) int
+        Exact pair e owns the proxy pairs ``exact_proxy[e] : exact_proxy[e + 1]``.
+    tests : list of E lists of (cloud, solid, inner)
+        The witness tests of each exact pair: the cloud's points against the solid; ``inner``
+        tests also run where the proxy clears the pair (a cloud inside a solid whose surface
+        only the spheres cover).
+    cloud_joint : (C,) int, clouds : list of C (points (m_c, 3), probes)
+        The frame of each point cloud (the bodies', then the world shapes') and its witness
+        points in that frame, the first ``probes`` of them one per connected part (:func:`cloud`).
+    """
+
+    def __init__(
+        self,
+        joints,
+        sphere_joint,
+        sphere_center,
+        sphere_radius,
+        solids,
+        pairs,
+        exact_proxy,
+        tests,
+        cloud_joint,
+        clouds,
+    ):
+        self.n = len(joints)
+        self.placement = _floats([_pose12(j.placement) for j in joints], 12)
+        self.axis = _floats([j.axis for j in joints], 3)
+        self.revolute = _ints([1 if j.revolute else 0 for j in joints])
+        self.sphere_joint = _ints(sphere_joint)
+        self.sphere_center = _floats(sphere_center, 3)
+        self.sphere_radius = np.ascontiguousarray(np.asarray(sphere_radius, dtype=float))
+        self.solids = tuple(solids)
+        self.solid_kind = _ints([KIND_CODES[s.kind] for s in solids])
+        self.solid_joint = _ints([s.joint for s in solids])
+        self.solid_pose = _floats([_pose12(s.pose) for s in solids], 12)
+        self.solid_dims = _floats([s.dims for s in solids], 3)
+        hull, planes, triangles = [], [np.zeros((0, 4))], [np.zeros((0, 9))]
+        n_planes = n_tris = 0
+        for s in solids:
+            if s.kind == "hull":
+                hull.append([n_planes, len(s.planes), n_tris, len(s.triangles)])
+                planes.append(s.planes)
+                triangles.append(s.triangles.reshape(-1, 9))
+                n_planes += len(s.planes)
+                n_tris += len(s.triangles)
+            else:
+                hull.append([0, 0, 0, 0])
+        self.solid_hull = _ints(hull)
+        self.planes = _floats(np.vstack(planes), 4)
+        self.triangles = _floats(np.vstack(triangles), 9)
+        pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 3)
+        self.pair_self = _ints(pairs[:, 0])
+        self.pair_a = _ints(pairs[:, 1])
+        self.pair_b = _ints(pairs[:, 2])
+        ja = self.sphere_joint[self.pair_a]
+        jb = np.where(self.pair_self == 1, self.sphere_joint[self.pair_b], 0)
+        higher = ja >= jb
+        self.pair_rows = _ints(
+            np.column_stack(
+                [np.where(higher, self.pair_a, self.pair_b), np.minimum(ja, jb), np.maximum(ja, jb)]
+            ),
+        )
+        self.pair_sign = np.ascontiguousarray(np.where(higher, 1.0, -1.0))
+        self.exact_proxy = _ints(exact_proxy)
+        starts = np.cumsum([0] + [len(t) for t in tests])
+        flat = [tb for t in tests for tb in t]
+        self.exact_test = _ints(starts)
+        self.test_cloud = _ints([c for c, _, _ in flat])
+        self.test_solid = _ints([k for _, k, _ in flat])
+        self.test_inner = _ints([1 if inner else 0 for _, _, inner in flat])
+        self.cloud_joint = _ints(cloud_joint)
+        self.cloud_points = _ints(np.cumsum([0] + [len(p) for p, _ in clouds]))
+        self.cloud_probes = _ints([k for _, k in clouds])
+        self.cloud_ball = _floats([_ball(np.asarray(p, dtype=float).reshape(-1, 3)) for p, _ in clouds], 4)
+        self.solid_ball = np.ascontiguousarray([_reach(s) for s in solids], dtype=float)
+        self.points = _floats(np.vstack([np.zeros((0, 3)), *(p for p, _ in clouds)]), 3)
+        self.n_pairs = int(pairs.shape[0])
+        self.n_exact = len(exact_proxy) - 1
+        self.struct = _Model(
+            self.n,
+            self.placement.ctypes.data,
+            self.axis.ctypes.data,
+            self.revolute.ctypes.data,
+            len(self.sphere_joint),
+            self.sphere_joint.ctypes.data,
+            self.sphere_center.ctypes.data,
+            self.sphere_radius.ctypes.data,
+            len(self.solids),
+            self.solid_kind.ctypes.data,
+            self.solid_joint.ctypes.data,
+            self.solid_pose.ctypes.data,
+            self.solid_dims.ctypes.data,
+            self.solid_hull.ctypes.data,
+            self.planes.ctypes.data,
+            self.triangles.ctypes.data,
+            self.n_pairs,
+            self.pair_a.ctypes.data,
+            self.pair_b.ctypes.data,
+            self.pair_self.ctypes.data,
+            self.pair_rows.ctypes.data,
+            self.pair_sign.ctypes.data,
+            self.n_exact,
+            self.exact_proxy.ctypes.data,
+            self.exact_test.ctypes.data,
+            self.test_cloud.ctypes.data,
+            self.test_solid.ctypes.data,
+            self.test_inner.ctypes.data,
+            len(self.cloud_joint),
+            self.cloud_joint.ctypes.data,
+            self.cloud_points.ctypes.data,
+            self.cloud_probes.ctypes.data,
+            self.cloud_ball.ctypes.data,
+            self.solid_ball.ctypes.data,
+            self.points.ctypes.data,
+        )
+
+
+# -- the NumPy reference ------------------------------------------------------------------------
+
+
+def kinematics(layout: Layout, q: np.ndarray, *, jacobian: bool = True):
+    """Frames, sphere centres and their point Jacobians at q.
+
+    Returns
+    -------
+    R, p : ndarray (n + 1, 3, 3), (n + 1, 3)
+        T_0 = I, T_j = T_{j−1} M_j Rot(u_j, q_j) (or Trans(u_j q_j)).
+    c : ndarray (S, 3)
+        Sphere centres in the base frame [m].
+    Jc : ndarray (S, 3, n) or None
+        ∂c/∂q: column i < j_s is u_i × (c − o_i) (revolute) or u_i (prismatic), base frame.
+    """
+    n = layout.n
+    R = np.zeros((n + 1, 3, 3))
+    p = np.zeros((n + 1, 3))
+    w = np.zeros((n, 3))
+    o = np.zeros((n, 3))
+    R[0] = np.eye(3)
+    for j in range(n):
+        M = layout.placement[j]
+        MR, Mp = M[:9].reshape(3, 3), M[9:]
+        u = layout.axis[j]
+        B = R[j] @ MR
+        o[j] = R[j] @ Mp + p[j]
+        w[j] = B @ u
+        if layout.revolute[j]:
+            K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+            R[j + 1] = B @ (np.eye(3) + np.sin(q[j]) * K + (1.0 - np.cos(q[j])) * (K @ K))
+            p[j + 1] = o[j]
+        else:
+            R[j + 1] = B
+            p[j + 1] = o[j] + q[j] * w[j]
+    js = layout.sphere_joint
+    c = np.einsum("sij,sj->si", R[js], layout.sphere_center) + p[js]
+    if not jacobian:
+        return R, p, c, None
+    Jc = np.zeros((len(js), 3, n))
+    for i in range(n):
+        col = np.cross(w[i], c - o[i]) if layout.revolute[i] else np.broadcast_to(w[i], c.shape)
+        moving = js > i
+        Jc[moving, :, i] = col[moving]
+    return R, p, c, Jc
+
+
+def _box(x: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    s = np.where(x < 0.0, -1.0, 1.0)
+    e = np.abs(x) - h
+    face = np.argmax(e, axis=1)  # the first of the largest: x before y before z
+    worst = e[np.arange(len(x)), face]
+    outside = worst > 0.0
+    ep = np.maximum(e, 0.0)
+    dist = np.sqrt(np.sum(ep * ep, axis=1))
+    g = np.zeros_like(x)
+    g[np.arange(len(x)), face] = s[np.arange(len(x)), face]
+    safe = np.where(outside, dist, 1.0)[:, None]
+    g = np.where(outside[:, None], s * ep / safe, g)
+    return np.where(outside, dist, worst), g
+
+
+def _round(v: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """‖v‖ and v / ‖v‖ (``fallback`` where v = 0)."""
+    r = np.sqrt(np.sum(v * v, axis=1))
+    g = np.where((r > 0.0)[:, None], v / np.where(r > 0.0, r, 1.0)[:, None], fallback)
+    return r, g
+
+
+def _cylinder(x: np.ndarray, r: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    rho = np.hypot(x[:, 0], x[:, 1])
+    safe = np.where(rho > 0.0, rho, 1.0)
+    ux = np.where(rho > 0.0, x[:, 0] / safe, 1.0)
+    uy = np.where(rho > 0.0, x[:, 1] / safe, 0.0)
+    sz = np.where(x[:, 2] < 0.0, -1.0, 1.0)
+    er, ez = rho - r, np.abs(x[:, 2]) - h
+    outside = (er > 0.0) | (ez > 0.0)
+    a, b = np.maximum(er, 0.0), np.maximum(ez, 0.0)
+    dist = np.hypot(a, b)
+    safe = np.where(outside, dist, 1.0)
+    g_out = np.column_stack([a * ux / safe, a * uy / safe, sz * b / safe])
+    side = er >= ez
+    g_in = np.where(side[:, None], np.column_stack([ux, uy, 0 * ux]), np.column_stack([0 * ux, 0 * ux, sz]))
+    return np.where(outside, dist, np.where(side, er, ez)), np.where(outside[:, None], g_out, g_in)
+
+
+def _closest_on_triangles(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Closest points (N, T, 3) of the triangles tri (T, 3, 3) to the points x (N, 3)."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    ab, ac = b - a, c - a
+    P = x[:, None, :]
+    ap, bp, cp = P - a, P - b, P - c
+    d1, d2 = np.sum(ab * ap, -1), np.sum(ac * ap, -1)
+    d3, d4 = np.sum(ab * bp, -1), np.sum(ac * bp, -1)
+    d5, d6 = np.sum(ab * cp, -1), np.sum(ac * cp, -1)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        den = 1.0 / (va + vb + vc)
+        out = a + (vb * den)[..., None] * ab + (vc * den)[..., None] * ac  # the face region
+        e_bc = b + ((d4 - d3) / ((d4 - d3) + (d5 - d6)))[..., None] * (c - b)
+        e_ac = a + (d2 / (d2 - d6))[..., None] * ac
+        e_ab = a + (d1 / (d1 - d3))[..., None] * ab
+    A, B, C = np.broadcast_to(a, out.shape), np.broadcast_to(b, out.shape), np.broadcast_to(c, out.shape)
+    # The regions in the reverse of the C code's order, so that the first test there wins here.
+    out = np.where(((va <= 0.0) & ((d4 - d3) >= 0.0) & ((d5 - d6) >= 0.0))[..., None], e_bc, out)
+    out = np.where(((vb <= 0.0) & (d2 >= 0.0) & (d6 <= 0.0))[..., None], e_ac, out)
+    out = np.where(((d6 >= 0.0) & (d5 <= d6))[..., None], C, out)
+    out = np.where(((vc <= 0.0) & (d1 >= 0.0) & (d3 <= 0.0))[..., None], e_ab, out)
+    out = np.where(((d3 >= 0.0) & (d4 <= d3))[..., None], B, out)
+    out = np.where(((d1 <= 0.0) & (d2 <= 0.0))[..., None], A, out)
+    return out
+
+
+def _hull_distance(x: np.ndarray, solid: Solid) -> tuple[np.ndarray, np.ndarray]:
+    assert solid.planes is not None and solid.triangles is not None
+    v = x @ solid.planes[:, :3].T + solid.planes[:, 3]
+    face = np.argmax(v, axis=1)
+    worst = v[np.arange(len(x)), face]
+    g = solid.planes[face, :3].copy()
+    sd = worst.copy()
+    out = worst > 0.0
+    if np.any(out):
+        xo = x[out]
+        cp = _closest_on_triangles(xo, solid.triangles)
+        d2 = np.sum((xo[:, None, :] - cp) ** 2, axis=-1)
+        best = np.argmin(d2, axis=1)
+        near = cp[np.arange(len(xo)), best]
+        dist, gn = _round(xo - near, g[out])
+        sd[out] = dist
+        g[out] = gn
+    return sd, g
+
+
+def point_distances(solid: Solid, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Signed distances φ (N,) [m] of points x (N, 3) (solid frame) to the solid, gradients (N, 3).
+
+    The gradients are unit vectors in the solid frame; on the non-differentiable sets, the
+    choices of the module docstring.
+    """
+    x = np.asarray(x, dtype=float).reshape(-1, 3)
+    N = len(x)
+    h = np.broadcast_to(solid.dims, (N, 3))
+    if solid.kind == "box":
+        return _box(x, h)
+    if solid.kind == "sphere":
+        r, g = _round(x, _X)
+        return r - h[:, 0], g
+    if solid.kind == "cylinder":
+        return _cylinder(x, h[:, 0], h[:, 1])
+    if solid.kind == "capsule":
+        v = x.copy()
+        v[:, 2] -= np.clip(x[:, 2], -h[:, 1], h[:, 1])
+        r, g = _round(v, _X)
+        return r - h[:, 0], g
+    return _hull_distance(x, solid)
+
+
+def _solid_frames(layout: Layout, R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations (K, 3, 3) and origins (K, 3) of the solids in the base frame."""
+    jk = layout.solid_joint
+    PR = layout.solid_pose[:, :9].reshape(-1, 3, 3)
+    Rk = R[jk] @ PR
+    pk = np.einsum("kij,kj->ki", R[jk], layout.solid_pose[:, 9:]) + p[jk]
+    return Rk, pk
+
+
+def signed_distances(layout: Layout, q: np.ndarray, idx: np.ndarray | None = None, *, jacobian: bool = True):
+    """Proxy distances d (m,) [m] and Jacobian J (m, n) (None without ``jacobian``) at q (n,).
+
+    ``idx`` selects proxy pairs (default: all P, in order). NumPy reference of ``cd_distances``.
+    """
+    R, p, c, Jc = kinematics(layout, q, jacobian=jacobian)
+    Rk, pk = _solid_frames(layout, R, p)
+    sel = np.arange(layout.n_pairs) if idx is None else np.asarray(idx, dtype=np.int64)
+    a, b, is_self = layout.pair_a[sel], layout.pair_b[sel], layout.pair_self[sel] == 1
+    d = np.empty(len(sel))
+    G = np.zeros((len(sel), 3))  # the normal in the base frame
+    ws = np.flatnonzero(~is_self)
+    for k in np.unique(b[ws]):
+        rows = ws[b[ws] == k]
+        x = np.einsum("ji,nj->ni", Rk[k], c[a[rows]] - pk[k])
+        phi, g = point_distances(layout.solids[k], x)
+        d[rows] = phi - layout.sphere_radius[a[rows]]
+        G[rows] = g @ Rk[k].T
+    ss = np.flatnonzero(is_self)
+    dist, G[ss] = _round(c[a[ss]] - c[b[ss]], _Z)
+    d[ss] = dist - layout.sphere_radius[a[ss]] - layout.sphere_radius[b[ss]]
+    if Jc is None:
+        return d, None
+    Jd = Jc[a].copy()
+    Jd[ss] -= Jc[b[ss]]
+    J = np.einsum("mi,min->mn", G, Jd)
+    # The joints below both spheres of a self pair move it rigidly: those columns are exactly 0.
+    below = np.minimum(layout.sphere_joint[a[ss]], layout.sphere_joint[b[ss]])
+    J[ss] = np.where(np.arange(layout.n) < below[:, None], 0.0, J[ss])
+    return d, J
+
+
+def _witness_minimum(layout, frames, e: int, *, inner_only: bool, reach: float, stop: float) -> float:
+    """Return the least signed distance of pair e's witness points to their solids (C twin)."""
+    R, p, Rk, pk = frames
+    least = np.inf
+    for t in range(layout.exact_test[e], layout.exact_test[e + 1]):
+        if inner_only and not layout.test_inner[t]:
+            continue
+        c, k = layout.test_cloud[t], layout.test_solid[t]
+        jc = layout.cloud_joint[c]
+        ball = layout.cloud_ball[c]
+        centre = R[jc] @ ball[:3] + p[jc]
+        if np.linalg.norm(centre - pk[k]) - ball[3] - layout.solid_ball[k] > reach:
+            continue
+        first = layout.cloud_points[c]
+        last = first + layout.cloud_probes[c] if inner_only else layout.cloud_points[c + 1]
+        pts = layout.points[first:last]
+        if not len(pts):
+            continue
+        phi, _ = point_distances(layout.solids[k], (pts @ R[jc].T + p[jc] - pk[k]) @ Rk[k])
+        least = min(least, float(phi.min()))
+        if least < stop:
+            return least
+    return least
+
+
+def _frames(layout: Layout, q: np.ndarray):
+    R, p, _, _ = kinematics(layout, q, jacobian=False)
+    return (R, p, *_solid_frames(layout, R, p))
+
+
+def _proxy_minima(layout: Layout, q: np.ndarray) -> np.ndarray:
+    d, _ = signed_distances(layout, q, jacobian=False)
+    starts = layout.exact_proxy
+    return np.array([d[s:e].min() if e > s else np.inf for s, e in zip(starts[:-1], starts[1:], strict=True)])
+
+
+def pair_minima(layout: Layout, q: np.ndarray) -> np.ndarray:
+    """Return the proxy's proven lower bound (E,) [m] on each exact pair's distance at q.
+
+    The pair's proxy minimum (+inf for a pair without spheres), or, where a witness point of
+    one side lies inside the other side's solid (whose surface alone the spheres cover), the
+    least of the two (≤ 0: the solids overlap).
+    """
+    frames = _frames(layout, q)
+    low = _proxy_minima(layout, q)
+    for e in range(layout.n_exact):
+        inner = _witness_minimum(layout, frames, e, inner_only=True, reach=0.0, stop=-np.inf)
+        if inner < 0.0:
+            low[e] = min(low[e], inner)
+    return low
+
+
+def screen(layout: Layout, q: np.ndarray, margin: float) -> tuple[int, np.ndarray, np.ndarray]:
+    """Screen q: (status, candidates, their bounds); NumPy reference of ``cd_screen``.
+
+    status 0: every exact pair is cleared (proxy minimum ≥ margin, and no point of one side
+    within the margin of the other side's solid); 1: a witness point lies closer than margin −
+    :data:`PROOF_TOL` to a solid of the other side (in contact); 2: undecided, the candidates
+    are the exact pairs left to the exact model, with the least of their proxy and witness minima.
+    """
+    frames = _frames(layout, q)
+    low = _proxy_minima(layout, q)
+    cand: list[int] = []
+    bound: list[float] = []
+    for e in range(layout.n_exact):
+        cleared = bool(low[e] >= margin)
+        wit = _witness_minimum(layout, frames, e, inner_only=cleared, reach=margin, stop=margin - PROOF_TOL)
+        if wit < margin - PROOF_TOL:
+            return 1, np.array(cand, dtype=np.int64), np.array(bound)
+        if cleared and wit >= margin:
+            continue
+        cand.append(e)
+        bound.append(min(low[e], wit))
+    return (2 if cand else 0), np.array(cand, dtype=np.int64), np.array(bound)
+
+
+# -- the compiled kernel ------------------------------------------------------------------------
+
+
+def library():
+    """Return the loaded kernel (argument types set), or None (no compiler, PLANNER_COMPILE=0)."""
+    if not _LIBRARY:
+        lib = load_library(SOURCE, "distance", flags=_FLAGS, what="the proxy distances of CollisionModel")
+        if lib is not None:
+            ptr, i32, dbl = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+            lib.cd_work_size.argtypes = [ptr]
+            lib.cd_work_size.restype = i32
+            lib.cd_distances.argtypes = [ptr, ptr, i32, ptr, ptr, ptr, ptr]
+            lib.cd_distances.restype = i32
+            lib.cd_pair_minima.argtypes = [ptr, ptr, ptr, ptr]
+            lib.cd_pair_minima.restype = i32
+            lib.cd_screen.argtypes = [ptr, ptr, dbl, ptr, ptr, ptr, ptr]
+            lib.cd_screen.restype = i32
+            lib.cd_screen_batch.argtypes = [ptr, i32, ptr, dbl, ptr, ptr]
+            lib.cd_screen_batch.restype = None
+        _LIBRARY.append(lib)
+    return _LIBRARY[0] if compile_enabled() else None
+
+
+class Kernel:
+    """The proxy distances of one layout, compiled (``lib``) or in NumPy (``lib=None``).
+
+    The methods take a q already checked for shape; a q that is not finite or beyond
+    ±MAX_MAGNITUDE makes them return None (the caller reports it).
+    """
+
+    def __init__(self, layout: Layout, lib=None):
+        self.layout = layout
+        self.lib = lib
+        self._ref = ctypes.byref(layout.struct)
+        size = int(lib.cd_work_size(self._ref)) if lib is not None else 0
+        self._work = np.zeros(max(size, 1))
+        self._cand = np.zeros(max(layout.n_exact, 1), dtype=np.int32)
+        self._low = np.zeros(max(layout.n_exact, 1))
+        self._count = np.zeros(1, dtype=np.int32)
+
+    @staticmethod
+    def _bad(q: np.ndarray) -> bool:
+        return not bool(np.all(np.abs(q) <= MAX_MAGNITUDE))
+
+    def distances(self, q: np.ndarray, idx: np.ndarray | None = None, *, jacobian: bool = True):
+        """(d (m,), J (m, n) or None) of the proxy pairs ``idx`` (int32 array; None: all), or None."""
+        layout = self.layout
+        m = layout.n_pairs if idx is None else len(idx)
+        if self.lib is None:
+            return None if self._bad(q) else signed_distances(layout, q, idx, jacobian=jacobian)
+        d = np.empty(m)
+        J = np.zeros((m, layout.n)) if jacobian else None
+        code = self.lib.cd_distances(
+            self._ref,
+            q.ctypes.data,
+            m,
+            None if idx is None else idx.ctypes.data,
+            d.ctypes.data,
+            None if J is None else J.ctypes.data,
+            self._work.ctypes.data,
+        )
+        return None if code < 0 else (d, J)
+
+    def minima(self, q: np.ndarray) -> np.ndarray | None:
+        """Return the proxy minimum of each exact pair (E,), or None for a bad q."""
+        if self.lib is None:
+            return None if self._bad(q) else pair_minima(self.layout, q)
+        out = np.empty(self.layout.n_exact)
+        code = self.lib.cd_pair_minima(self._ref, q.ctypes.data, out.ctypes.data, self._work.ctypes.data)
+        return None if code < 0 else out
+
+    def screen(self, q: np.ndarray, margin: float):
+        """(status, candidate exact pairs, their proxy minima) as :func:`screen`, or None."""
+        if self.lib is None:
+            return None if self._bad(q) else screen(self.layout, q, margin)
+        status = self.lib.cd_screen(
+            self._ref,
+            q.ctypes.data,
+            margin,
+            self._cand.ctypes.data,
+            self._low.ctypes.data,
+            self._count.ctypes.data,
+            self._work.ctypes.data,
+        )
+        if status < 0:
+            return None
+        k = int(self._count[0])
+        return status, self._cand[:k].astype(np.int64), self._low[:k].copy()
+
+    def screen_batch(self, Q: np.ndarray, margin: float) -> np.ndarray:
+        """Status (M,) int8 of the configurations Q (M, n) (checked finite by the caller)."""
+        if self.lib is None:
+            return np.array([screen(self.layout, q, margin)[0] for q in Q], dtype=np.int8)
+        Q = np.ascontiguousarray(Q, dtype=float)
+        status = np.empty(len(Q), dtype=np.int8)
+        work = self._work.ctypes.data
+        self.lib.cd_screen_batch(self._ref, len(Q), Q.ctypes.data, margin, status.ctypes.data, work)
+        return status

@@ -1,0 +1,460 @@
+"""CollisionModel: an arm's exact and proxy geometry against a scene, at configurations q.
+
+One model, two views of the same pairs (see ``docs/collision.md``, "Distances"):
+
+* the **exact pairs** (:attr:`CollisionModel.pairs`): every body with shapes against every scene
+  object, and the arm's self pairs (:meth:`ArmGeometry.self_pairs`, the SRDF's disabled pairs
+  left out), minus the pairs the scene allows (MoveIt's allowed collision matrix). They decide
+  every verdict: :meth:`~CollisionModel.in_collision`, :meth:`~CollisionModel.clearance`,
+  :meth:`~CollisionModel.pair_lower_bounds`;
+* the **proxy pairs** (:attr:`CollisionModel.proxy_pairs`): for each exact pair, every sphere of
+  its body against every shape of the object (or every sphere of the other body). Smooth signed
+  distances with their exact Jacobians for optimization (:meth:`~CollisionModel.signed_distances`).
+
+Because the proxy spheres contain the exact shapes, a proxy distance never exceeds the exact
+distance of its pair where it is positive: an exact pair whose proxy minimum is ≥ the margin is
+free without asking the exact model. That is the broadphase of :meth:`in_collision`, with
+a second screen that proves contacts (a witness point of one side, a vertex or a corner, inside
+the other side's solid by more than the margin): only the pairs neither screen decides go to
+coal, nearest first, stopping at the first contact.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import NamedTuple, NoReturn
+
+import numpy as np
+
+from planner._checks import MAX_BATCH, MAX_LENGTH, MAX_MAGNITUDE, as_matrix, as_vector, check_number, show
+from planner._silence import silenced
+from planner.collision import distance
+from planner.collision.bodies import ArmGeometry
+from planner.collision.exact import DISTANCE_TOL, ExactModel
+from planner.errors import InvalidInput
+
+__all__ = ["CollisionModel", "ExactPair", "ProxyPair", "MAX_PROXY_PAIRS"]
+
+#: Most proxy pairs of one model: the Jacobian of all of them is P × n doubles (56 MB for
+#: 10⁶ pairs and 7 joints). A scene that needs more is refused before anything is built.
+MAX_PROXY_PAIRS = 1_000_000
+
+
+class ExactPair(NamedTuple):
+    """One exact pair: ``kind`` "world" (body ``a``, scene object ``b``) or "self" (bodies a, b).
+
+    ``names`` are the body's and the object's (or the two bodies') names; ``proxy`` the range
+    of its proxy pairs in :attr:`CollisionModel.proxy_pairs`.
+    """
+
+    kind: str
+    a: int
+    b: int
+    names: tuple[str, str]
+    proxy: range
+
+
+class ProxyPair(NamedTuple):
+    """One proxy pair: ``kind`` "world" (sphere ``a``, scene object ``b``, its shape ``shape``).
+
+    Or ``kind`` "self" (spheres ``a`` and ``b``, ``shape`` = 0); ``pair`` is the index of its
+    exact pair. Sphere indices are those of ``arm.geometry.proxy``.
+    """
+
+    kind: str
+    a: int
+    b: int
+    shape: int
+    pair: int
+
+
+def _world(scene) -> tuple[list[tuple[str, tuple]], frozenset]:
+    """Return the scene's objects as (name, shapes) and its allowed pairs of names (empty for None)."""
+    if scene is None:
+        return [], frozenset()
+    try:
+        objects = [(str(o.name), tuple(o.shapes)) for o in scene.objects]
+        allowed = frozenset(frozenset(p) for p in scene.allowed)
+    except (AttributeError, TypeError):
+        raise InvalidInput(
+            f"scene: expected a planner.collision.Scene (or None for an empty world), got {show(scene)}"
+        ) from None
+    return objects, allowed
+
+
+class CollisionModel:
+    """Exact collision checks and proxy signed distances of an arm in a scene.
+
+    Parameters
+    ----------
+    arm : planner.robots.Arm
+        An arm with collision geometry (``arm.geometry``, an :class:`ArmGeometry` with a sphere
+        proxy), e.g. from ``planner.robots.from_urdf(path, tip=..., srdf=..., spheres=...)``.
+    scene : planner.collision.Scene or None
+        The obstacles, posed in the arm's base frame [m], and the allowed pairs of names; None
+        for an empty world (self-collision only).
+    margin : float
+        Required clearance [m], 0 ≤ margin ≤ MAX_LENGTH: :meth:`in_collision` is "an exact
+        pair's distance < margin".
+
+    Attributes
+    ----------
+    arm, scene, margin
+        As given.
+    pairs : tuple of ExactPair
+        The exact pairs in a fixed order: world pairs (body-major, objects in scene order),
+        then self pairs (in :meth:`ArmGeometry.self_pairs` order).
+    proxy_pairs : tuple of ProxyPair
+        The proxy pairs, grouped by exact pair in the same order: the rows of
+        :meth:`signed_distances`.
+    kernel : planner.collision.distance.Kernel
+        The compiled proxy distances (or their NumPy reference without a compiler).
+    exact : planner.collision.exact.ExactModel
+        The Pinocchio GeometryModel and coal pairs of the exact pairs.
+
+    Raises
+    ------
+    InvalidInput
+        An arm without geometry or proxy, a body with shapes but no proxy sphere, a scene of
+        another type, a margin out of range, more than :data:`MAX_PROXY_PAIRS` proxy pairs, a
+        world mesh without volume.
+
+    Notes
+    -----
+    Not thread-safe: the model keeps one workspace (share it across processes, not threads).
+    """
+
+    def __init__(self, arm, scene=None, *, margin: float = 0.0):
+        geometry = getattr(arm, "geometry", None)
+        if not isinstance(geometry, ArmGeometry):
+            raise InvalidInput(
+                "CollisionModel: the arm has no collision geometry (arm.geometry is None): load it "
+                "with planner.robots.from_urdf(path, tip=..., srdf=..., spheres=...) from a URDF "
+                "with <collision> elements"
+            )
+        proxy = geometry.proxy
+        if proxy is None or len(proxy) == 0:
+            raise InvalidInput(f"CollisionModel: the arm's geometry ({geometry.source}) has no sphere proxy")
+        self.arm = arm
+        self.scene = scene
+        self.margin = check_number(margin, "margin [m]", min=0.0, max=MAX_LENGTH)
+        objects, allowed = _world(scene)
+        bodies = geometry.bodies
+        spheres_of = [np.flatnonzero(proxy.body == i) for i in range(len(bodies))]
+        for i, body in enumerate(bodies):
+            if body.shapes and not len(spheres_of[i]):
+                raise InvalidInput(
+                    f"CollisionModel: body {body.name!r} has shapes but no proxy sphere: "
+                    "the proxy would not contain it"
+                )
+        exact: list[tuple[str, int, int]] = []
+        for a, body in enumerate(bodies):
+            for o, (name, _) in enumerate(objects):
+                if body.shapes and frozenset((body.name, name)) not in allowed:
+                    exact.append(("world", a, o))
+        for a, b in geometry.self_pairs():
+            A, B = bodies[a], bodies[b]
+            if A.shapes and B.shapes and frozenset((A.name, B.name)) not in allowed:
+                exact.append(("self", a, b))
+        count = sum(
+            len(spheres_of[a]) * (len(objects[b][1]) if kind == "world" else len(spheres_of[b]))
+            for kind, a, b in exact
+        )
+        if count > MAX_PROXY_PAIRS:
+            raise InvalidInput(
+                f"CollisionModel: this arm and scene make {count} proxy pairs, beyond the cap of "
+                f"{MAX_PROXY_PAIRS}: split the scene or use fewer spheres"
+            )
+        self._build(bodies, proxy, objects, exact, spheres_of)
+
+    def _build(self, bodies, proxy, objects, exact, spheres_of) -> None:
+        """Lay out the kernel's arrays and the exact model.
+
+        Solids: the world's shapes (frame 0), then the exact solids of the bodies in pairs.
+        Clouds (witness points): one per body, then one per world shape. Tests of a world pair
+        (A, o): A's points against o's exact solids (proof only: the proxy measures o's solid
+        itself), o's points against A's exact solids (inner: the spheres cover A's surface, not
+        its inside); of a self pair: each body's points against the other's exact solids (inner).
+        """
+        solids: list[distance.Solid] = []
+        shape_solid: list[list[int]] = []
+        world_cloud: list[list[int]] = []
+        for _, shapes in objects:
+            shape_solid.append([len(solids) + k for k in range(len(shapes))])
+            world_cloud.append([len(bodies) + len(solids) + k for k in range(len(shapes))])
+            solids += [distance.solid_of(s, 0) for s in shapes]
+        clouds = [distance.cloud(body.shapes) for body in bodies]
+        clouds += [distance.witness_points(s) for _, shapes in objects for s in shapes]
+        cloud_joint = [b.joint for b in bodies] + [0] * (len(clouds) - len(bodies))
+        body_solid: dict[int, list[int]] = {}
+        for i in sorted({a for _, a, _ in exact} | {b for kind, _, b in exact if kind == "self"}):
+            joint = bodies[i].joint
+            own = [distance.solid_of(s, joint) for s in bodies[i].shapes if s.kind != "mesh" or s.convex]
+            body_solid[i] = list(range(len(solids), len(solids) + len(own)))
+            solids += own
+        pairs: list[tuple[int, int, int]] = []
+        proxy_pairs: list[ProxyPair] = []
+        records: list[ExactPair] = []
+        starts, tests = [0], []
+        for e, (kind, a, b) in enumerate(exact):
+            first = len(pairs)
+            if kind == "world":
+                for s in spheres_of[a]:
+                    for k, solid in enumerate(shape_solid[b]):
+                        pairs.append((0, s, solid))
+                        proxy_pairs.append(ProxyPair("world", int(s), b, k, e))
+                names = (bodies[a].name, objects[b][0])
+                tests.append(
+                    [(a, k, False) for k in shape_solid[b] if solids[k].exact]
+                    + [(c, k, True) for c in world_cloud[b] for k in body_solid[a]]
+                )
+            else:
+                for s in spheres_of[a]:
+                    for t in spheres_of[b]:
+                        pairs.append((1, s, t))
+                        proxy_pairs.append(ProxyPair("self", int(s), int(t), 0, e))
+                names = (bodies[a].name, bodies[b].name)
+                tests.append([(a, k, True) for k in body_solid[b]] + [(b, k, True) for k in body_solid[a]])
+            starts.append(len(pairs))
+            records.append(ExactPair(kind, a, b, names, range(first, len(pairs))))
+        self.pairs = tuple(records)
+        self.proxy_pairs = tuple(proxy_pairs)
+        layout = distance.Layout(
+            self.arm.joints,
+            [bodies[i].joint for i in proxy.body],
+            proxy.centers,
+            proxy.radii,
+            solids,
+            pairs,
+            starts,
+            tests,
+            cloud_joint,
+            clouds,
+        )
+        self.kernel = distance.Kernel(layout, distance.library())
+        self._callbacks: list = []
+        self.exact = ExactModel(self.arm, bodies, objects, exact, margin=self.margin)
+
+    def __repr__(self) -> str:
+        """Return a one-line summary: the arm, the pair counts, the margin."""
+        return (
+            f"CollisionModel({self.arm.name!r}, {len(self.pairs)} exact pairs, "
+            f"{len(self.proxy_pairs)} proxy pairs, margin={self.margin:g} m)"
+        )
+
+    # -- inputs ---------------------------------------------------------------------------------
+    def _q(self, q) -> np.ndarray:
+        """Return q as a float (n,) array; the kernel checks finiteness and bound (see _refuse)."""
+        fast = type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self.arm.n,)
+        if fast and q.flags.c_contiguous:
+            return q
+        return as_vector(q, self.arm.n, "q", bound=MAX_MAGNITUDE)
+
+    def _refuse(self, q: np.ndarray) -> NoReturn:
+        """Raise the message of a q that the kernel refused (not finite, or beyond the bound)."""
+        as_vector(q, self.arm.n, "q", bound=MAX_MAGNITUDE)
+        raise InvalidInput(f"q: expected finite joint values within ±{MAX_MAGNITUDE:g}, got {q.tolist()}")
+
+    def _pair_index(self, pairs) -> np.ndarray:
+        P = len(self.proxy_pairs)
+        idx = np.asarray(pairs)
+        if idx.ndim != 1 or not (idx.size == 0 or np.issubdtype(idx.dtype, np.integer)):
+            raise InvalidInput(f"pairs: expected a 1-D array of proxy pair indices, got {show(pairs)}")
+        if idx.size and (int(idx.min()) < 0 or int(idx.max()) >= P):
+            raise InvalidInput(
+                f"pairs: expected indices 0 … {P - 1} of proxy_pairs, got {int(idx.min())} … {int(idx.max())}"
+            )
+        return np.ascontiguousarray(idx, dtype=np.int32)
+
+    # -- exact ----------------------------------------------------------------------------------
+    def _exact_contact(self, q: np.ndarray, cand: np.ndarray, low: np.ndarray) -> bool:
+        """Check the candidate exact pairs with coal, nearest proxy first; stop at the first contact."""
+        exact = self.exact
+        with silenced():
+            exact.place(q)
+            return any(exact.collides(int(e)) for e in cand[np.argsort(low, kind="stable")])
+
+    def _screened(self, q: np.ndarray) -> bool:
+        res = self.kernel.screen(q, self.margin)
+        if res is None:
+            self._refuse(q)
+        status, cand, low = res
+        if status != 2:
+            return status == 1
+        return self._exact_contact(q, cand, low)
+
+    def in_collision(self, q) -> bool:
+        """Return whether some exact pair is closer than the margin at q (n,) [rad].
+
+        Exact: the arm's shapes (meshes, primitives) against each other (self pairs) and the
+        scene, the allowed pairs left out. The proxy clears the pairs it can, witness points prove
+        contacts where they can, coal decides the rest.
+        """
+        return self._screened(self._q(q))
+
+    def in_collision_batch(self, Q) -> np.ndarray:
+        """Return :meth:`in_collision` of each row of Q (M, n) [rad]: a bool array (M,).
+
+        M ≤ MAX_BATCH. The screens run in the compiled kernel over all rows; the rows they
+        leave undecided go to coal one by one.
+        """
+        Q = as_matrix(Q, (-1, self.arm.n), "Q", bound=MAX_MAGNITUDE, cap=MAX_BATCH)
+        status = self.kernel.screen_batch(Q, self.margin)
+        out = status == 1
+        for k in np.flatnonzero(status == 2):
+            out[k] = self._screened(np.ascontiguousarray(Q[k]))
+        return out
+
+    def clearance(self, q) -> float:
+        """Return the exact clearance at q: min over :attr:`pairs` of coal's distance [m].
+
+        Positive where the arm is free (the smallest distance between two shapes of an exact
+        pair), ≤ 0 in contact (minus the penetration depth of a convex pair); +inf without pairs.
+        Branch and bound on the proxy: a pair whose proxy minimum is ≥ the best exact distance so
+        far cannot be nearer and is not computed.
+        """
+        q = self._q(q)
+        low = self.kernel.minima(q)
+        if low is None:
+            self._refuse(q)
+        best = np.inf
+        with silenced():
+            self.exact.place(q)
+            for e in np.argsort(low, kind="stable"):
+                if low[e] >= best:
+                    break
+                best = min(best, self.exact.distance(int(e)))
+        return float(best)
+
+    def pair_lower_bounds(self, q, *, threshold: float | None = None) -> np.ndarray:
+        """Per exact pair, a proven lower bound ℓ_e(q) [m] on the distance between its shapes.
+
+        ℓ_e is the pair's proxy minimum where that is ≥ ``threshold`` (default the margin), else
+        max(proxy minimum, coal's distance − DISTANCE_TOL) (coal's distance is ≤ 0 in contact).
+        The distance bounded is the unsigned one (0 when the shapes touch or overlap).
+
+        Returns
+        -------
+        ndarray (E,)
+            In the order of :attr:`pairs`.
+        """
+        q = self._q(q)
+        cut = self.margin if threshold is None else check_number(threshold, "threshold [m]", max=MAX_LENGTH)
+        low = self.kernel.minima(q)
+        if low is None:
+            self._refuse(q)
+        need = np.flatnonzero(low < cut)
+        if need.size:
+            with silenced():
+                self.exact.place(q)
+                for e in need:
+                    low[e] = max(low[e], self.exact.distance(int(e)) - DISTANCE_TOL)
+        return low
+
+    # -- proxy ----------------------------------------------------------------------------------
+    def signed_distances(self, q, *, pairs=None) -> tuple[np.ndarray, np.ndarray]:
+        """Proxy signed distances d [m] and their Jacobian J = ∂d/∂q at q (n,) [rad].
+
+        World pair (sphere s, solid k): d = φ_k(c_s) − r_s; self pair: d = ‖c_s − c_t‖ − r_s − r_t
+        (negative inside); J rows nᵀ J_c(s) and nᵀ (J_c(s) − J_c(t)), n the unit normal
+        (:mod:`planner.collision.distance` gives the equations and the one-sided choices where d
+        is not differentiable).
+
+        Parameters
+        ----------
+        q : array (n,)
+        pairs : array of int, optional
+            Proxy pair indices (the optimizer's active set); the rows come in this order.
+
+        Returns
+        -------
+        d : ndarray (P,) or (len(pairs),)
+        J : ndarray (P, n) or (len(pairs), n)
+        """
+        q = self._q(q)
+        idx = None if pairs is None else self._pair_index(pairs)
+        res = self.kernel.distances(q, idx)
+        if res is None:
+            self._refuse(q)
+        return res
+
+    def casadi_function(self, *, name: str = "proxy_distances"):
+        """Return a ``casadi.Function`` d(q): (n, 1) → (P, 1), with its exact Jacobian (P, n).
+
+        A ``casadi.Callback`` that calls :meth:`signed_distances`; its Jacobian is a second
+        callback returning J. Use it in an ``nlpsol`` built with MX; the second derivatives are
+        not provided: IPOPT needs ``hessian_approximation = "limited-memory"``. The model keeps a
+        reference to the callbacks (they must outlive the solver).
+        """
+        from planner._checks import as_name
+
+        fn = _distance_callback(self, as_name(name, "name"))
+        self._callbacks.append(fn)
+        return fn
+
+    def certify(self, trajectory, **options):
+        """Certify a motion's clearance: :func:`planner.collision.certificate.certify` (self, ...)."""
+        certificate = importlib.import_module("planner.collision.certificate")
+        return certificate.certify(self, trajectory, **options)
+
+
+def _distance_callback(model: CollisionModel, name: str):
+    """Return the casadi.Callback d(q) of the model's proxy distances, with its Jacobian callback."""
+    import casadi as ca
+
+    n, P = model.arm.n, len(model.proxy_pairs)
+
+    def values(arg) -> tuple[np.ndarray, np.ndarray]:
+        q = np.ascontiguousarray(np.asarray(arg, dtype=float).ravel())
+        return model.signed_distances(q)
+
+    class Jacobian(ca.Callback):
+        def __init__(self, name: str, opts: dict):
+            ca.Callback.__init__(self)
+            self.construct(name, opts)
+
+        def get_n_in(self):
+            return 2  # q and the (unused) nominal output
+
+        def get_n_out(self):
+            return 1
+
+        def get_sparsity_in(self, i):
+            return ca.Sparsity.dense(n, 1) if i == 0 else ca.Sparsity.dense(P, 1)
+
+        def get_sparsity_out(self, i):
+            return ca.Sparsity.dense(P, n)
+
+        def eval(self, arg):
+            return [ca.DM(values(arg[0])[1])]
+
+    class Distances(ca.Callback):
+        def __init__(self, name: str):
+            ca.Callback.__init__(self)
+            self._jacobians: list = []
+            self.construct(name, {})
+
+        def get_n_in(self):
+            return 1
+
+        def get_n_out(self):
+            return 1
+
+        def get_sparsity_in(self, i):
+            return ca.Sparsity.dense(n, 1)
+
+        def get_sparsity_out(self, i):
+            return ca.Sparsity.dense(P, 1)
+
+        def eval(self, arg):
+            return [ca.DM(values(arg[0])[0])]
+
+        def has_jacobian(self):
+            return True
+
+        def get_jacobian(self, name, inames, onames, opts):
+            jac = Jacobian(name, opts)
+            self._jacobians.append(jac)  # CasADi holds it by a raw pointer: keep it alive
+            return jac
+
+    return Distances(name)
