@@ -431,3 +431,15 @@ def test_a_problem_file_gains_its_scene(tmp_path):
         pl.problems.load(str(bad))
     assert str(err.value).startswith(f"{bad}: key 'scene.box[0].size': expected a number")
     assert err.value.key == "scene.box[0].size"
+
+
+def test_a_table_passes_base_frames_to_its_moveit_file(tmp_path):
+    (tmp_path / "s.yaml").write_text(textwrap.dedent(OBJECT.replace("FRAME", "panda_link0")))
+    with pytest.raises(ProblemFileError, match="frame 'panda_link0'"):
+        Scene.from_table({"moveit": "s.yaml"}, path=tmp_path / "p.toml")
+    scene = Scene.from_table({"moveit": "s.yaml", "base_frames": ["panda_link0"]}, path=tmp_path / "p.toml")
+    assert scene.names == ("block",)
+    with pytest.raises(
+        ProblemFileError, match="key 'scene.base_frames': base_frames applies to the 'moveit'"
+    ):
+        Scene.from_table({"base_frames": ["world"]}, path=tmp_path / "p.toml")

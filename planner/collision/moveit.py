@@ -51,7 +51,7 @@ from planner._checks import MAX_LENGTH, MIN_LENGTH, as_label, as_path, check_num
 from planner.collision.quaternion import quaternion, rotation
 from planner.collision.scene import MAX_OBJECTS, MAX_SHAPES, Scene, SceneObject
 from planner.collision.shapes import MAX_MESH_FACES, MAX_MESH_VERTICES, Shape
-from planner.collision.yaml_safe import read_yaml
+from planner.collision.yaml_safe import key_text, read_yaml
 from planner.errors import InvalidInput, ProblemFileError
 
 __all__ = ["read_scene", "write_scene", "MAX_ACM_NAMES"]
@@ -108,7 +108,7 @@ class _File:
         """Return ``value``, a mapping whose keys are all among ``keys``."""
         if not isinstance(value, dict):
             self.fail(where, f"expected a mapping, got {show(value)}")
-        unknown = sorted((str(k) for k in value if k not in keys), key=str)
+        unknown = sorted(key_text(k) for k in value if k not in keys)
         if unknown:
             self.fail(
                 f"{where}.{unknown[0]}" if where else unknown[0],
@@ -142,7 +142,8 @@ class _File:
         if isinstance(value, dict):
             if set(value) != set(names):
                 self.fail(
-                    where, f"expected the keys {', '.join(names)}, got {', '.join(sorted(map(str, value)))}"
+                    where,
+                    f"expected the keys {', '.join(names)}, got {', '.join(sorted(map(key_text, value)))}",
                 )
             value = [value[k] for k in names]
         if not isinstance(value, list) or len(value) != len(names):
@@ -508,7 +509,8 @@ def write_scene(scene: Scene, path, *, frame: str = "world") -> None:
     Poses in ``frame`` as ``position`` [x, y, z] and ``orientation`` [x, y, z, w] (w ≥ 0);
     a capsule becomes a cylinder and its two end spheres (their union is the capsule); the
     allowed pairs become ``allowed_collision_matrix`` over the names they use (sorted).
-    Floats are written to round-trip exactly.
+    Positions, sizes and vertices are written as exact floats; rotations read back equal to
+    rounding.
     """
     import yaml
 

@@ -144,8 +144,16 @@ def _read_mesh(t: _Table, key: str, full: str, scale: np.ndarray) -> tuple[np.nd
     return V, F.reshape(-1, 3).astype(np.int64)
 
 
+def _no_nulls(t: _Table) -> None:
+    """Refuse a key given as None (TOML has no null; a table built in Python might)."""
+    for key, value in t.data.items():
+        if value is None:
+            t.fail(t.dotted(str(key)), "a value (TOML has no null)", value)
+
+
 def _shape(t: _Table, kind: str, name: str, base: str | None) -> Shape:
     """Return the one shape of a ``[[scene.<kind>]]`` table."""
+    _no_nulls(t)
     T = _pose(t)
     if kind == "box":
         return Shape("box", tuple(_lengths(t, "size", 3)), T, name)
@@ -199,6 +207,7 @@ def read_table(data, *, path=None) -> Scene:
 
     base = None if path is None else os.fspath(path)
     t = _Table(data, base or "<scene table>", "scene")
+    _no_nulls(t)
     objects: list[SceneObject] = []
     owner: dict[str, str] = {}
     allowed: set[tuple[str, str]] = set()
@@ -207,16 +216,15 @@ def read_table(data, *, path=None) -> Scene:
     if frames is not None and moveit is None:
         t.fail(t.dotted("base_frames"), "", reason="base_frames applies to the 'moveit' file: give one")
     if moveit is not None:
-        if frames is not None and (
-            not isinstance(frames, list) or not all(isinstance(x, str) for x in frames)
-        ):
-            t.fail(t.dotted("base_frames"), "a list of frame names", frames)
+        if frames is not None and (not isinstance(frames, list) or not 1 <= len(frames) <= 100):
+            t.fail(t.dotted("base_frames"), "a list of 1 to 100 frame names", frames)
+        frames = [t.check(t.dotted("base_frames"), as_label, x) for x in frames or ["world"]]
         full = (
             moveit if os.path.isabs(moveit) or base is None else os.path.join(os.path.dirname(base), moveit)
         )
         if not os.path.isfile(full):
             t.fail(t.dotted("moveit"), "", reason=f"MoveIt scene file not found: {full}")
-        scene = Scene.from_moveit(full, base_frames=tuple(frames) if frames is not None else ("world",))
+        scene = Scene.from_moveit(full, base_frames=tuple(frames))
         objects.extend(scene.objects)
         owner.update({o.name: f"an object of {moveit}" for o in scene.objects})
         allowed |= scene.allowed

@@ -44,7 +44,7 @@ import yaml
 from planner._checks import as_path, show
 from planner.errors import ProblemFileError
 
-__all__ = ["read_yaml", "MAX_YAML_BYTES", "MAX_YAML_NODES", "MAX_YAML_DEPTH", "MAX_YAML_ITEMS"]
+__all__ = ["read_yaml", "key_text", "MAX_YAML_BYTES", "MAX_YAML_NODES", "MAX_YAML_DEPTH", "MAX_YAML_ITEMS"]
 
 #: Largest file read [bytes]: a scene of ~10⁵ primitives, or a mesh of ~10⁵ triangles inline.
 MAX_YAML_BYTES = 50_000_000
@@ -70,6 +70,14 @@ def _tag(tag: str) -> str:
     """Return a YAML tag as printed in a message: the core tags by their short name, cut."""
     short = "!!" + tag[len(_CORE) :] if tag.startswith(_CORE) else tag
     return repr(short if len(short) <= 60 else short[:57] + "...")
+
+
+def key_text(key) -> str:
+    """Return a mapping key as printed in a key path: itself when short and printable, else escaped, cut."""
+    if isinstance(key, str) and key.isprintable() and 0 < len(key) <= 80:
+        return key
+    text = repr(key)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 class _Frame:
@@ -109,7 +117,7 @@ class _Builder:
         for frame in self.stack:
             if frame.is_map:
                 if frame.key is not _NO_KEY:
-                    out += ("." if out else "") + str(frame.key)
+                    out += ("." if out else "") + key_text(frame.key)
             else:
                 out += f"[{len(frame.data)}]"
         if len(out) > 120:
@@ -173,7 +181,7 @@ class _Builder:
         self.count(1)
         label = ""
         if self.stack and self.stack[-1].is_map and self.stack[-1].key is not _NO_KEY:
-            label = str(self.stack[-1].key)
+            label = key_text(self.stack[-1].key)
         cap = self.item_caps.get(label, self.max_items)
         if event.anchor is not None:
             self.open_anchors.add(event.anchor)
