@@ -443,3 +443,31 @@ def test_a_table_passes_base_frames_to_its_moveit_file(tmp_path):
         ProblemFileError, match="key 'scene.base_frames': base_frames applies to the 'moveit'"
     ):
         Scene.from_table({"base_frames": ["world"]}, path=tmp_path / "p.toml")
+
+
+# -- the YAML reader ---------------------------------------------------------------------------
+
+
+def test_the_yaml_reader_gives_pyyaml_s_data_for_every_mbm_scene():
+    from planner.collision.yaml_safe import read_yaml
+
+    for path in SCENES:
+        assert read_yaml(path) == yaml.safe_load(path.read_text()), path
+
+
+def test_the_yaml_reader_counts_aliases_at_their_expanded_size(tmp_path):
+    """{a: [1, 2, 3], b: [*a, *a]}: 1 mapping + 2 keys + 4 + (1 + 2 × 4) = 16 nodes."""
+    from planner.collision.yaml_safe import read_yaml
+
+    path = write(tmp_path, "a: &x [1, 2, 3]\nb: [*x, *x]\n")
+    data = read_yaml(path, max_nodes=16)
+    assert data == {"a": [1, 2, 3], "b": [[1, 2, 3], [1, 2, 3]]} and data["b"][0] is data["a"]
+    with pytest.raises(ProblemFileError, match=r"b\[1\] \(line 2\): more than 15 YAML nodes"):
+        read_yaml(path, max_nodes=15)
+
+
+def test_the_yaml_reader_reads_yaml_1_2_exponents_as_numbers(tmp_path):
+    from planner.collision.yaml_safe import read_yaml
+
+    path = write(tmp_path, "a: [1e-3, 2E5, -1.5e+2, '1e-3', 1_000, 0x10, 2001-12-14, yes]\n")
+    assert read_yaml(path) == {"a": [0.001, 200000.0, -150.0, "1e-3", 1000, 16, "2001-12-14", True]}

@@ -25,7 +25,7 @@ Python data (``dict``, ``list``, ``str``, ``int``, ``float``, ``bool``, ``None``
 - a plain scalar that YAML 1.1 leaves a string but YAML 1.2 (and yaml-cpp, MoveIt's reader)
   reads as a number, such as ``1e-3`` or ``2E5``, is a float;
 - duplicate keys, non-scalar keys and more than one document are refused; an integer of
-  more digits than Python converts (4300) is refused.
+  more digits than Python converts (4300 by default) is refused.
 
 The events come from libyaml's parser (PyYAML's ``CSafeLoader``) when PyYAML was built with
 it, else from PyYAML's pure-Python parser; the data is built here from the events, so no
@@ -149,7 +149,7 @@ class _Builder:
         except (ValueError, yaml.YAMLError):
             self.fail(f"cannot read {show(event.value)} as {tag[len(_CORE) :]}")
 
-    def add(self, value, weight: int) -> None:
+    def add(self, value) -> None:
         """Place a finished value in the open container (or as the document)."""
         if not self.stack:
             self.document = value
@@ -189,13 +189,11 @@ class _Builder:
 
     def close(self) -> None:
         frame = self.stack.pop()
-        if frame.is_map and frame.key is not _NO_KEY:  # cannot happen with a well-formed stream
-            self.fail("a key without a value")
         weight = self.nodes - frame.start
         if frame.anchor is not None:
             self.open_anchors.discard(frame.anchor)
             self.anchors[frame.anchor] = (frame.data, weight)
-        self.add(frame.data, weight)
+        self.add(frame.data)
 
     def run(self):
         """Return the document built from the loader's events (None for an empty stream)."""
@@ -212,7 +210,7 @@ class _Builder:
                 value = self.scalar(event)
                 if event.anchor is not None:
                     self.anchors[event.anchor] = (value, 1)
-                self.add(value, 1)
+                self.add(value)
             elif kind is yaml.SequenceStartEvent:
                 self.open(event, False)
             elif kind is yaml.MappingStartEvent:
@@ -226,7 +224,7 @@ class _Builder:
                     self.fail(f"the alias *{event.anchor} has no anchor &{event.anchor} before it")
                 value, weight = self.anchors[event.anchor]
                 self.count(weight)
-                self.add(value, weight)
+                self.add(value)
             elif kind is yaml.DocumentStartEvent:
                 documents += 1
                 if documents > 1:
