@@ -440,9 +440,14 @@ TABLE_CASES = {
         "mesh file not found",
     ),
     "garbage mesh file": (
+        '[[scene.mesh]]\nname = "m"\nfile = "junk.stl"\nposition = [0, 0, 0]\n',
+        "key 'scene.mesh[0].file'",
+        "junk.stl: cannot be read",
+    ),
+    "OBJ file without a mesh": (
         '[[scene.mesh]]\nname = "m"\nfile = "junk.obj"\nposition = [0, 0, 0]\n',
         "key 'scene.mesh[0].file'",
-        "cannot read mesh file",
+        "junk.obj: m: a mesh needs at least 4 vertices",
     ),
     "negative size": (
         '[[scene.box]]\nname = "b"\nsize = [1, -1, 1]\nposition = [0, 0, 0]\n',
@@ -497,6 +502,7 @@ TABLE_CASES = {
 @pytest.mark.parametrize("case", list(TABLE_CASES))
 def test_a_bad_scene_table_is_one_line_naming_its_key(tmp_path, capfd, case):
     (tmp_path / "junk.obj").write_text("this is not a mesh\n")
+    (tmp_path / "junk.stl").write_text("solid nothing\nthis is not a mesh\n")
     toml, key, phrase = TABLE_CASES[case]
     msg = str(_table_error(tmp_path, toml))
     assert key in msg and phrase in msg, msg

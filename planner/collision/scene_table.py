@@ -17,7 +17,7 @@ documented for users in ``problems/README.md`` and ``docs/collision.md``)::
     [[scene.sphere]]      name, radius, position
     [[scene.cylinder]]    name, radius, length (along the local z axis), position, rpy_deg | quaternion
     [[scene.capsule]]     (as a cylinder: the points within radius of the axis segment)
-    [[scene.mesh]]        name, file (STL, OBJ, DAE, ... read by assimp), scale = 1 or [sx, sy, sz],
+    [[scene.mesh]]        name, file (OBJ, STL, DAE, ...: geometry.read_mesh), scale = 1 or [sx, sy, sz],
                           position, rpy_deg | quaternion
 
 ``rpy_deg`` = [roll, pitch, yaw] gives R = Rz(yaw)·Ry(pitch)·Rx(roll), as ``[target]``. The
@@ -35,18 +35,16 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from planner._checks import MAX_LENGTH, MAX_PATH_LENGTH, MIN_LENGTH, as_label, check_number, check_positive
+from planner.collision.geometry import read_mesh
 from planner.collision.quaternion import rotation
 from planner.collision.scene import MAX_ALLOWED_PAIRS, MAX_OBJECTS, Scene, SceneObject
-from planner.collision.shapes import MAX_MESH_FACES, MAX_MESH_VERTICES, Shape
+from planner.collision.shapes import Shape
 from planner.errors import InvalidInput
 
 if TYPE_CHECKING:
     from planner.problems.files import _Table
 
-__all__ = ["read_table", "MAX_MESH_FILE_BYTES"]
-
-#: Largest mesh file read [bytes] (a collision mesh is kilobytes to a few megabytes).
-MAX_MESH_FILE_BYTES = 100_000_000
+__all__ = ["read_table"]
 
 _KINDS = ("box", "sphere", "cylinder", "capsule", "mesh")
 _POSE_KEYS = {"name", "position", "rpy_deg", "quaternion"}
@@ -104,44 +102,7 @@ def _mesh_file(t: _Table, key: str, file: str, base: str | None) -> str:
     if not os.path.isfile(full):
         where = "paths are relative to the problem file" if base is not None else "no problem file given"
         t.fail(key, "", reason=f"mesh file not found: {full} ({where})")
-    size = os.path.getsize(full)
-    if size > MAX_MESH_FILE_BYTES:
-        t.fail(key, "", reason=f"mesh file {full}: {size} bytes, more than the {MAX_MESH_FILE_BYTES} read")
     return full
-
-
-def _coal_message(exc: Exception) -> str:
-    """Return the lines of coal's multi-line exception text that say what went wrong, as one line."""
-    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-    start = next((i for i, ln in enumerate(lines) if ln.startswith("message:")), None)
-    if start is None:
-        return " ".join(lines) or type(exc).__name__
-    kept = [lines[start][len("message:") :].strip()]
-    kept += [ln for ln in lines[start + 1 :] if not ln.startswith("Hint:")][:2]
-    return " ".join(kept)
-
-
-def _read_mesh(t: _Table, key: str, full: str, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return (vertices (V, 3) [m] scaled, triangles (F, 3)) of a mesh file, read by coal's assimp loader."""
-    import coal
-
-    from planner._silence import silenced
-
-    try:
-        with silenced():
-            model = coal.MeshLoader().load(full, np.asarray(scale, dtype=float))
-    except Exception as exc:  # coal reports every assimp failure as a C++ exception
-        t.fail(key, "", reason=f"cannot read mesh file {full}: {_coal_message(exc)}")
-    if model.num_vertices > MAX_MESH_VERTICES or model.num_tris > MAX_MESH_FACES:
-        t.fail(
-            key,
-            "",
-            reason=f"mesh file {full}: {model.num_vertices} vertices and {model.num_tris} triangles, "
-            f"more than the {MAX_MESH_VERTICES} and {MAX_MESH_FACES} read",
-        )
-    V = np.array(model.vertices(), dtype=float).reshape(-1, 3)
-    F = np.array([[tri[0], tri[1], tri[2]] for tri in (model.tri_indices(i) for i in range(model.num_tris))])
-    return V, F.reshape(-1, 3).astype(np.int64)
 
 
 def _no_nulls(t: _Table) -> None:
@@ -164,11 +125,14 @@ def _shape(t: _Table, kind: str, name: str, base: str | None) -> Shape:
     file = t.string("file", required=True, max_length=MAX_PATH_LENGTH)
     scale = _lengths(t, "scale", 3, default=1.0)
     full = _mesh_file(t, t.dotted("file"), file, base)
-    V, F = _read_mesh(t, t.dotted("file"), full, scale)
+    try:
+        V, F = read_mesh(full, scale=scale)  # its messages name the file
+    except InvalidInput as exc:
+        t.fail(t.dotted("file"), "", reason=str(exc))
     try:
         return Shape.mesh(V, F, pose=T, name=name)
     except InvalidInput as exc:
-        t.fail(t.dotted("file"), "", reason=f"mesh file {full}: {exc}")
+        t.fail(t.dotted("file"), "", reason=f"mesh {full}: {exc}")
 
 
 def _allowed(t: _Table) -> set[tuple[str, str]]:
