@@ -451,8 +451,9 @@ def test_a_table_passes_base_frames_to_its_moveit_file(tmp_path):
 def test_the_yaml_reader_gives_pyyaml_s_data_for_every_mbm_scene():
     from planner.collision.yaml_safe import read_yaml
 
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # PyYAML's own composer and constructor
     for path in SCENES:
-        assert read_yaml(path) == yaml.safe_load(path.read_text()), path
+        assert read_yaml(path) == yaml.load(path.read_text(), Loader=loader), path
 
 
 def test_the_yaml_reader_counts_aliases_at_their_expanded_size(tmp_path):
