@@ -9,6 +9,7 @@ else.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -533,6 +534,17 @@ _GOOD_TABLE = {
     ],
     "capsule": [{"name": "pad", "radius": 0.05, "length": 0.2, "position": [0, 1, 0]}],
 }
+
+
+def test_a_table_built_in_python_is_checked_as_toml_would_be():
+    for data, key in (
+        ({1: 2, "a": 3}, "scene.1"),
+        ({"box": [{"name": "b", 2: 1, "x": 1}]}, "scene.box[0].2"),
+    ):
+        with pytest.raises(ProblemFileError, match=f"key '{re.escape(key)}': unknown key"):
+            Scene.from_table(data, path="p.toml")
+    with pytest.raises(ProblemFileError, match="key 'scene.moveit': expected a value"):
+        Scene.from_table({"moveit": None}, path="p.toml")
 
 
 @settings(max_examples=100, deadline=None)

@@ -105,16 +105,18 @@ def _mesh_file(t: _Table, key: str, file: str, base: str | None) -> str:
     return full
 
 
-def _no_nulls(t: _Table) -> None:
-    """Refuse a key given as None (TOML has no null; a table built in Python might)."""
+def _as_toml(t: _Table) -> None:
+    """Refuse what TOML cannot hold but a table built in Python might: a key that is not a string, a None."""
     for key, value in t.data.items():
+        if not isinstance(key, str):
+            t.fail(t.dotted(repr(key)), "", reason="unknown key (keys are strings)")
         if value is None:
-            t.fail(t.dotted(str(key)), "a value (TOML has no null)", value)
+            t.fail(t.dotted(key), "a value (TOML has no null)", value)
 
 
 def _shape(t: _Table, kind: str, name: str, base: str | None) -> Shape:
     """Return the one shape of a ``[[scene.<kind>]]`` table."""
-    _no_nulls(t)
+    _as_toml(t)
     T = _pose(t)
     if kind == "box":
         return Shape("box", tuple(_lengths(t, "size", 3)), T, name)
@@ -171,7 +173,7 @@ def read_table(data, *, path=None) -> Scene:
 
     base = None if path is None else os.fspath(path)
     t = _Table(data, base or "<scene table>", "scene")
-    _no_nulls(t)
+    _as_toml(t)
     objects: list[SceneObject] = []
     owner: dict[str, str] = {}
     allowed: set[tuple[str, str]] = set()
