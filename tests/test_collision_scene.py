@@ -431,3 +431,44 @@ def test_a_problem_file_gains_its_scene(tmp_path):
         pl.problems.load(str(bad))
     assert str(err.value).startswith(f"{bad}: key 'scene.box[0].size': expected a number")
     assert err.value.key == "scene.box[0].size"
+
+
+def test_a_table_passes_base_frames_to_its_moveit_file(tmp_path):
+    (tmp_path / "s.yaml").write_text(textwrap.dedent(OBJECT.replace("FRAME", "panda_link0")))
+    with pytest.raises(ProblemFileError, match="frame 'panda_link0'"):
+        Scene.from_table({"moveit": "s.yaml"}, path=tmp_path / "p.toml")
+    scene = Scene.from_table({"moveit": "s.yaml", "base_frames": ["panda_link0"]}, path=tmp_path / "p.toml")
+    assert scene.names == ("block",)
+    with pytest.raises(
+        ProblemFileError, match="key 'scene.base_frames': base_frames applies to the 'moveit'"
+    ):
+        Scene.from_table({"base_frames": ["world"]}, path=tmp_path / "p.toml")
+
+
+# -- the YAML reader ---------------------------------------------------------------------------
+
+
+def test_the_yaml_reader_gives_pyyaml_s_data_for_every_mbm_scene():
+    from planner.collision.yaml_safe import read_yaml
+
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # PyYAML's own composer and constructor
+    for path in SCENES:
+        assert read_yaml(path) == yaml.load(path.read_text(), Loader=loader), path
+
+
+def test_the_yaml_reader_counts_aliases_at_their_expanded_size(tmp_path):
+    """{a: [1, 2, 3], b: [*a, *a]}: 1 mapping + 2 keys + 4 + (1 + 2 × 4) = 16 nodes."""
+    from planner.collision.yaml_safe import read_yaml
+
+    path = write(tmp_path, "a: &x [1, 2, 3]\nb: [*x, *x]\n")
+    data = read_yaml(path, max_nodes=16)
+    assert data == {"a": [1, 2, 3], "b": [[1, 2, 3], [1, 2, 3]]} and data["b"][0] is data["a"]
+    with pytest.raises(ProblemFileError, match=r"b\[1\] \(line 2\): more than 15 YAML nodes"):
+        read_yaml(path, max_nodes=15)
+
+
+def test_the_yaml_reader_reads_yaml_1_2_exponents_as_numbers(tmp_path):
+    from planner.collision.yaml_safe import read_yaml
+
+    path = write(tmp_path, "a: [1e-3, 2E5, -1.5e+2, '1e-3', 1_000, 0x10, 2001-12-14, yes]\n")
+    assert read_yaml(path) == {"a": [0.001, 200000.0, -150.0, "1e-3", 1000, 16, "2001-12-14", True]}

@@ -25,7 +25,7 @@ Python data (``dict``, ``list``, ``str``, ``int``, ``float``, ``bool``, ``None``
 - a plain scalar that YAML 1.1 leaves a string but YAML 1.2 (and yaml-cpp, MoveIt's reader)
   reads as a number, such as ``1e-3`` or ``2E5``, is a float;
 - duplicate keys, non-scalar keys and more than one document are refused; an integer of
-  more digits than Python converts (4300) is refused.
+  more digits than Python converts (4300 by default) is refused.
 
 The events come from libyaml's parser (PyYAML's ``CSafeLoader``) when PyYAML was built with
 it, else from PyYAML's pure-Python parser; the data is built here from the events, so no
@@ -44,7 +44,7 @@ import yaml
 from planner._checks import as_path, show
 from planner.errors import ProblemFileError
 
-__all__ = ["read_yaml", "MAX_YAML_BYTES", "MAX_YAML_NODES", "MAX_YAML_DEPTH", "MAX_YAML_ITEMS"]
+__all__ = ["read_yaml", "key_text", "MAX_YAML_BYTES", "MAX_YAML_NODES", "MAX_YAML_DEPTH", "MAX_YAML_ITEMS"]
 
 #: Largest file read [bytes]: a scene of ~10⁵ primitives, or a mesh of ~10⁵ triangles inline.
 MAX_YAML_BYTES = 50_000_000
@@ -70,6 +70,14 @@ def _tag(tag: str) -> str:
     """Return a YAML tag as printed in a message: the core tags by their short name, cut."""
     short = "!!" + tag[len(_CORE) :] if tag.startswith(_CORE) else tag
     return repr(short if len(short) <= 60 else short[:57] + "...")
+
+
+def key_text(key) -> str:
+    """Return a mapping key as printed in a key path: itself when short and printable, else escaped, cut."""
+    if isinstance(key, str) and key.isprintable() and 0 < len(key) <= 80:
+        return key
+    text = repr(key)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 class _Frame:
@@ -109,7 +117,7 @@ class _Builder:
         for frame in self.stack:
             if frame.is_map:
                 if frame.key is not _NO_KEY:
-                    out += ("." if out else "") + str(frame.key)
+                    out += ("." if out else "") + key_text(frame.key)
             else:
                 out += f"[{len(frame.data)}]"
         if len(out) > 120:
@@ -141,7 +149,7 @@ class _Builder:
         except (ValueError, yaml.YAMLError):
             self.fail(f"cannot read {show(event.value)} as {tag[len(_CORE) :]}")
 
-    def add(self, value, weight: int) -> None:
+    def add(self, value) -> None:
         """Place a finished value in the open container (or as the document)."""
         if not self.stack:
             self.document = value
@@ -173,7 +181,7 @@ class _Builder:
         self.count(1)
         label = ""
         if self.stack and self.stack[-1].is_map and self.stack[-1].key is not _NO_KEY:
-            label = str(self.stack[-1].key)
+            label = key_text(self.stack[-1].key)
         cap = self.item_caps.get(label, self.max_items)
         if event.anchor is not None:
             self.open_anchors.add(event.anchor)
@@ -181,13 +189,11 @@ class _Builder:
 
     def close(self) -> None:
         frame = self.stack.pop()
-        if frame.is_map and frame.key is not _NO_KEY:  # cannot happen with a well-formed stream
-            self.fail("a key without a value")
         weight = self.nodes - frame.start
         if frame.anchor is not None:
             self.open_anchors.discard(frame.anchor)
             self.anchors[frame.anchor] = (frame.data, weight)
-        self.add(frame.data, weight)
+        self.add(frame.data)
 
     def run(self):
         """Return the document built from the loader's events (None for an empty stream)."""
@@ -204,7 +210,7 @@ class _Builder:
                 value = self.scalar(event)
                 if event.anchor is not None:
                     self.anchors[event.anchor] = (value, 1)
-                self.add(value, 1)
+                self.add(value)
             elif kind is yaml.SequenceStartEvent:
                 self.open(event, False)
             elif kind is yaml.MappingStartEvent:
@@ -218,7 +224,7 @@ class _Builder:
                     self.fail(f"the alias *{event.anchor} has no anchor &{event.anchor} before it")
                 value, weight = self.anchors[event.anchor]
                 self.count(weight)
-                self.add(value, weight)
+                self.add(value)
             elif kind is yaml.DocumentStartEvent:
                 documents += 1
                 if documents > 1:
