@@ -1,7 +1,13 @@
-"""Write files, and sets of files, atomically.
+"""Write files, and sets of files, atomically; hold an output folder; clean up after a killed run.
 
 A file goes to a temporary file beside the target, then is renamed; a set of files is
-written as a whole (:class:`OutputSet`).
+written as a whole (:class:`OutputSet`). A staging folder, or a folder a command writes
+into (:class:`FolderLock`), is held by an advisory lock (``flock``) on a file in it, taken
+by the process that owns it: the kernel releases the lock when that process ends,
+however it ends (even ``SIGKILL``), so a later run can tell a staging folder left by a
+killed run (its lock is free) from one in use (its lock is held) without trusting a
+recorded process id, which the system may have given to another process since. The
+owner's pid is written into the lock file all the same, for the messages.
 """
 
 from __future__ import annotations
@@ -12,6 +18,18 @@ import os
 import shutil
 import signal
 import tempfile
+
+try:
+    import fcntl
+except ImportError:  # no flock (Windows): no lock is taken, none is ever found free
+    fcntl = None  # type: ignore[assignment]
+
+__all__ = ["atomic_path", "inside", "FolderLock", "OutputSet", "remove_stale_stages", "STAGE_PREFIX"]
+
+STAGE_PREFIX = ".planner-tmp-"  # a staging folder in use (or left by a killed run)
+_NEW_PREFIX = ".planner-new-"  # a staging folder before its lock is taken (microseconds)
+_OWNER = ".planner-owner"  # the lock file inside a staging folder
+_HELD = {signal.SIGINT, signal.SIGTERM, *([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])}
 
 
 @contextlib.contextmanager
@@ -54,18 +72,157 @@ def inside(root, path) -> str:
     return full
 
 
+def _try_lock(path: str, *, create: bool) -> int | None:
+    """Open the lock file ``path`` and take its exclusive ``flock`` without waiting.
+
+    Returns the open descriptor, which holds the lock until it is closed (or its process
+    ends); None when another open file holds the lock, or (``create`` False) when there is
+    no such file. Where the file system has no locks, the descriptor is returned unlocked.
+    """
+    flags = os.O_RDWR | getattr(os, "O_CLOEXEC", 0) | (os.O_CREAT if create else 0)
+    try:
+        fd = os.open(path, flags, 0o644)
+    except FileNotFoundError:
+        if create:
+            raise
+        return None
+    if fcntl is None:
+        return fd
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return None
+    except OSError as exc:
+        if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOTSUP, errno.EINVAL):
+            os.close(fd)
+            raise
+    return fd
+
+
+def _owner_pid(path: str) -> int | None:
+    """Return the pid written in the lock file ``path``, or None."""
+    try:
+        with open(path, encoding="ascii") as fh:
+            return int(fh.read(32).strip())
+    except (OSError, ValueError):
+        return None
+
+
+class FolderLock:
+    """Exclusive hold of a folder by one process: an ``flock`` on the lock file ``path``.
+
+    ``FolderLock.acquire(path)`` returns the lock, or None while another process (or
+    another open lock in this one) holds it; :attr:`owner` then reads the holder's pid.
+    The lock file stays in place (removing it would let a waiting process lock a file no
+    longer in the folder); only the lock is released, by :meth:`release` or when the
+    process ends.
+    """
+
+    def __init__(self, path: str, fd: int):
+        self.path = path
+        self._fd: int | None = fd
+
+    @classmethod
+    def acquire(cls, path) -> FolderLock | None:
+        """Take the lock ``path`` (the file created if missing) and write this process's pid into it."""
+        path = os.fspath(path)
+        fd = _try_lock(path, create=True)
+        if fd is None:
+            return None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        return cls(path, fd)
+
+    @staticmethod
+    def owner(path) -> int | None:
+        """Return the pid of the process that last took the lock ``path`` (None if unknown)."""
+        return _owner_pid(os.fspath(path))
+
+    def release(self) -> None:
+        """Release the lock (idempotent)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> FolderLock:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def remove_stale_stages(folder) -> list[str]:
+    """Remove the staging folders of ``folder`` whose owner process has ended; return their paths.
+
+    A staging folder (``.planner-tmp-*``, or ``.planner-new-*`` of a run killed while it
+    was being created) is stale when its lock file ``.planner-owner`` exists and its lock
+    can be taken: the owner is gone (a live owner holds it). It is removed while that lock
+    is held, so two cleaners never race. A staging folder without a lock file (one written
+    by an older version of the toolkit) is left alone: nothing proves it stale.
+    """
+    folder = os.fspath(folder)
+    removed: list[str] = []
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return removed
+    for name in names:
+        if not name.startswith((STAGE_PREFIX, _NEW_PREFIX)):
+            continue
+        stage = os.path.join(folder, name)
+        if os.path.islink(stage) or not os.path.isdir(stage):
+            continue
+        try:
+            fd = _try_lock(os.path.join(stage, _OWNER), create=False)
+        except OSError:
+            continue
+        if fd is None:
+            continue
+        try:
+            shutil.rmtree(stage, ignore_errors=True)
+        finally:
+            os.close(fd)
+        if not os.path.lexists(stage):
+            removed.append(stage)
+    return removed
+
+
+def _new_stage(folder: str) -> tuple[str, int]:
+    """Create a staging folder ``folder/.planner-tmp-*`` already holding its owner lock.
+
+    Created as ``.planner-new-*``, locked, then renamed: a ``.planner-tmp-*`` folder is
+    locked from the moment it has that name. Returns (its path, the lock's descriptor).
+    """
+    new = tempfile.mkdtemp(prefix=_NEW_PREFIX, dir=folder)
+    try:
+        fd = _try_lock(os.path.join(new, _OWNER), create=True)
+        if fd is None:  # cannot happen: nobody else knows this folder yet
+            raise OSError(errno.EAGAIN, "cannot lock a new staging folder", new)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        stage = os.path.join(folder, STAGE_PREFIX + os.path.basename(new)[len(_NEW_PREFIX) :])
+        os.rename(new, stage)
+    except BaseException:
+        shutil.rmtree(new, ignore_errors=True)
+        raise
+    return stage, fd
+
+
 class OutputSet:
     """A set of files and folders written as a whole into ``folder``.
 
     A reader sees either the previous set or the complete new one, never a mix.
 
     Entries are written into a hidden staging folder ``folder/.planner-tmp-*``
-    (:meth:`path`); :meth:`commit` then moves the previous entries of the set aside, moves
-    the new ones in (renames on one file system, with SIGINT and SIGTERM held back) and
-    deletes the previous ones. :meth:`abort` (or leaving a ``with`` block by an exception)
-    deletes the staging folder and any folder the set created, leaving the previous set as
-    it was. Creating the folder and the staging folder happens in the constructor, so an
-    unusable ``folder`` (a file, read-only, ``/proc``) is found before any work is done.
+    (:meth:`path`), locked by this process (module docstring); :meth:`commit` then moves
+    the previous entries of the set aside (into the staging folder), moves the new ones in
+    (renames on one file system, with SIGINT, SIGTERM and SIGHUP held back) and deletes
+    the staging folder with the previous entries. :meth:`abort` (or leaving a ``with``
+    block by an exception) deletes the staging folder and any folder the set created,
+    leaving the previous set as it was. Creating the folder and the staging folder happens
+    in the constructor, so an unusable ``folder`` (a file, read-only, ``/proc``) is found
+    before any work is done; the constructor also removes the staging folders that killed
+    runs left in ``folder`` (:func:`remove_stale_stages`), never one in use.
     """
 
     def __init__(self, folder):
@@ -82,10 +239,11 @@ class OutputSet:
             self.created.append(d)
         self.folder = folder
         try:
-            self.stage = tempfile.mkdtemp(prefix=".planner-tmp-", dir=folder)
+            self.stage, self._lock = _new_stage(folder)
         except OSError:
             self._remove_created()
             raise
+        remove_stale_stages(folder)
 
     def __enter__(self):
         return self
@@ -107,9 +265,8 @@ class OutputSet:
         An entry not staged is removed. Returns the final paths of the staged ones.
         """
         names = [os.path.basename(inside(self.folder, e)) for e in entries]
-        old = tempfile.mkdtemp(prefix=".planner-old-", dir=self.folder)
-        held = {signal.SIGINT, signal.SIGTERM}
-        mask = signal.pthread_sigmask(signal.SIG_BLOCK, held) if hasattr(signal, "pthread_sigmask") else None
+        old = tempfile.mkdtemp(prefix=".planner-old-", dir=self.stage)
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD) if hasattr(signal, "pthread_sigmask") else None
         try:
             for name in names:
                 if os.path.lexists(os.path.join(self.folder, name)):
@@ -123,15 +280,20 @@ class OutputSet:
         finally:
             if mask is not None:
                 signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-        shutil.rmtree(old, ignore_errors=True)
-        shutil.rmtree(self.stage, ignore_errors=True)
+        self._remove_stage()
         self.created = []
         return written
 
     def abort(self) -> None:
         """Delete the staging folder and the folders this set created."""
-        shutil.rmtree(self.stage, ignore_errors=True)
+        self._remove_stage()
         self._remove_created()
+
+    def _remove_stage(self) -> None:
+        shutil.rmtree(self.stage, ignore_errors=True)
+        if self._lock is not None:
+            os.close(self._lock)
+            self._lock = None
 
     def _remove_created(self) -> None:
         for d in reversed(self.created):

@@ -1,4 +1,4 @@
-"""The ``planner`` command: list, run and compare reaching problems.
+"""The ``planner`` command: list, run, compare and sweep reaching problems; demo.
 
     planner list
     planner run PROBLEM [--controller NAME ...] [--out DIR]
@@ -6,18 +6,24 @@
     planner sweep PROBLEM [--samples N] [--seed S] [--param KEY=V1,V2,...]
                   [--workers K | --scheduler ADDRESS] [--out DIR] [--plots] [--check]
     planner demo
+    planner --version
 
 PROBLEM is a problem file (``.toml``) or the name of a shipped problem. ``compare``
-without a problem runs the whole shipped suite. The output folder is checked before any
-work; the files are written into a hidden staging folder inside it and moved into place
-together at the end (:class:`planner._atomic.OutputSet`), so a failure or Ctrl-C leaves
-the previous output as it was, never a mix (``sweep`` instead writes its rows in chunks
-as it goes and resumes from them: :mod:`planner.sweep.store`). Names that become file names are plain
-identifiers, and every path written is proven to stay under ``--out``. The libraries'
-own output (solver banners, warnings) is kept off the terminal; errors print one line on
-stderr. Exit code 2 for bad input (malformed problem file, unreachable target, bad option
-or ``--out``), 1 for a failed solve or write (or, with ``--check``, an unmet
-expectation), 130 when interrupted.
+without a problem runs the whole shipped suite; a problem whose URDF is in a data package
+that is not installed (the ``robots`` extra) is skipped with one line, and ``list`` marks
+it. The output folder is checked before any work; the files are written into a hidden
+staging folder inside it and moved into place together at the end
+(:class:`planner._atomic.OutputSet`), so a failure, Ctrl-C, SIGTERM or SIGHUP leaves the
+previous output as it was, never a mix, and the staging folder of a killed run is removed
+by the next one (``sweep`` instead writes its rows in chunks as it goes, resumes from
+them and holds its folder against a second sweep: :mod:`planner.sweep.store`). Names that
+become file names are plain identifiers, and every path written is proven to stay under
+``--out``. The libraries' own output (solver banners, warnings) is kept off the terminal;
+errors print one line on stderr. Exit code 2 for bad input (malformed problem file,
+unreachable target, bad option or ``--out``, a folder another sweep holds), 1 for a failed
+solve or write (or, with ``--check``, an unmet expectation), 128 + the signal's number
+when stopped by a signal, as a shell reports it: 130 (SIGINT, Ctrl-C), 143 (SIGTERM),
+129 (SIGHUP).
 """
 
 from __future__ import annotations
@@ -70,33 +76,51 @@ class Progress:
             self.stream.flush()
 
 
+_ROBOTS_EXTRA = "pip install 'reach-planner[robots]'"
+
+
 def _list(args, term) -> tuple[int, str]:
+    """Every shipped problem; one that needs a data package not installed here says so."""
     from planner import problems
 
-    rows = []
+    missing = problems.suite.missing_packages()
+    rows: list[tuple[str, str, str, str, str, str | None]] = []
     for name in problems.shipped():
+        if name in missing:
+            raw = problems.suite.read_table(name)
+            kind = "follow" if "follow" in raw else "reach"
+            ctrls = ", ".join(
+                str(c.get("name", "?")) for c in raw.get("controller", []) if isinstance(c, dict)
+            )
+            note = f"needs: {missing[name]} ({_ROBOTS_EXTRA})"
+            rows.append((name, "urdf", kind, ctrls, str(raw.get("description", "")), note))
+            continue
         p = problems.load(name)
         kind = "follow" if p.follow_poses is not None else "reach"
-        rows.append((name, p.arm.name, kind, ", ".join(c.name for c in p.controllers), p.description))
+        ctrls = ", ".join(c.name for c in p.controllers)
+        rows.append((name, p.arm.name, kind, ctrls, p.description, None))
     width = max(len(r[0]) for r in rows)
     lines = []
-    for name, arm, kind, ctrls, desc in rows:
+    for name, arm, kind, ctrls, desc, needs in rows:
         lines.append(f"{name:<{width}}  {arm:<7} {kind:<6} {desc}")
         lines.append(f"{'':<{width}}  controllers: {ctrls}")
-    lines.append(f"\n{len(rows)} problems in {problems.shipped_dir()}")
+        if needs:
+            lines.append(f"{'':<{width}}  {needs}")
+    extra = f"; {len(missing)} need a data package not installed here" if missing else ""
+    lines.append(f"\n{len(rows)} problems in {problems.shipped_dir()}{extra}")
     return 0, "\n".join(lines)
 
 
 @contextlib.contextmanager
 def _solved(names, term, *, controllers=None, progress_flag=None):
-    """Load every problem, then run each, with a progress bar.
+    """Load every problem (a name, a file or a loaded problem), then run each, with a progress bar.
 
     One step per solver run, one for writing the files; the bar is cleared however the
     block ends.
     """
     from planner import problems
 
-    loaded = [problems.load(n) for n in names]
+    loaded = [n if isinstance(n, problems.Problem) else problems.load(n) for n in names]
     total = sum(problems.work_units(p, controllers) for p in loaded) + 1
     bar = Progress(total, enabled=progress_flag, stream=term)
     try:
@@ -136,13 +160,35 @@ def _run(args, term) -> tuple[int, str]:
     return 0, f"{report.markdown([result])}\nwrote {count} files to {folder}"
 
 
+def _runnable(names: list[str] | None) -> tuple[list, dict[str, str]]:
+    """Load the problems to compare, skipping those whose data package is not installed.
+
+    ``names`` (None or empty: the shipped suite) → (the loaded problems, {skipped name:
+    why}). A problem is skipped when its URDF is in a data package that is not installed
+    (``robot.package``); when every one given is, the first one's error is raised.
+    """
+    from planner import problems
+    from planner.problems.files import MissingDataPackage
+
+    loaded, skipped, first = [], {}, None
+    for name in names or problems.shipped():
+        try:
+            loaded.append(problems.load(name))
+        except MissingDataPackage as exc:
+            first = first or exc
+            package = exc.package or "a data package"
+            skipped[name] = f"needs the data package {package} ({_ROBOTS_EXTRA})"
+    if not loaded and first is not None:
+        raise first
+    return loaded, skipped
+
+
 def _compare(args, term) -> tuple[int, str]:
-    from planner import plots, problems, report
+    from planner import plots, report
 
     with _output(args.out) as out:
-        skipped = {} if args.problems else problems.suite.missing_packages()
-        names = args.problems or [n for n in problems.shipped() if n not in skipped]
-        with _solved(names, term, progress_flag=args.progress) as results:
+        loaded, skipped = _runnable(args.problems)
+        with _solved(loaded, term, progress_flag=args.progress) as results:
             md = report.markdown(results)
             files = {
                 "report.md": "# planner compare\n\n" + md,
@@ -156,14 +202,14 @@ def _compare(args, term) -> tuple[int, str]:
                 for res in results:
                     figures += plots.problem_figures(res, os.path.dirname(out.path("plots/x")))
         out.commit([*files, "plots"])
-    if args.json:
+    notes = [f"skipped {name}: {why}" for name, why in skipped.items()]
+    if args.json:  # stdout is the JSON; the skipped problems are said on stderr
         text = files["report.json"]
+        for note in notes:
+            print(f"planner: {note}", file=term, flush=True)
     else:
         text = f"{md}\nwrote report.md, report.csv, report.json and {len(figures)} plots to {args.out}"
-        for name, package in skipped.items():
-            text += (
-                f"\nskipped {name}: needs the data package {package} (pip install 'reach-planner[robots]')"
-            )
+        text += "".join(f"\n{note}" for note in notes)
     failed = [msg for res in results for msg in res.failures]
     if failed and args.check:
         raise _Unmet(f"{len(failed)} expectation(s) not met: {failed[0]}", text)
@@ -226,7 +272,7 @@ def _sweep(args, term) -> tuple[int, str]:
     from planner import sweep
     from planner.sweep import plots as sweep_plots
     from planner.sweep.check import load_problem
-    from planner.sweep.store import check_out
+    from planner.sweep.store import check_out, holding
 
     check_out(args.out)
     if args.check:
@@ -236,20 +282,26 @@ def _sweep(args, term) -> tuple[int, str]:
                 f"{args.problem}: --check needs a [sweep.expect.<row>] table in the problem file"
             )
     bar = _SweepBar(term, enabled=args.progress)
-    try:
-        result = sweep.run(
-            args.problem,
-            out=args.out,
-            samples=args.samples,
-            seed=args.seed,
-            params=args.param,
-            workers=args.workers,
-            scheduler=args.scheduler,
-            progress=bar,
-            chunk_rows=args.chunk_rows,
-        )
-    finally:
-        bar.close()
+    with holding(args.out):  # the folder stays this sweep's while its plots are written
+        try:
+            result = sweep.run(
+                args.problem,
+                out=args.out,
+                samples=args.samples,
+                seed=args.seed,
+                params=args.param,
+                workers=args.workers,
+                scheduler=args.scheduler,
+                progress=bar,
+                chunk_rows=args.chunk_rows,
+            )
+        finally:
+            bar.close()
+        written = None
+        if args.plots:
+            written = sweep_plots.figures(
+                result.table, os.path.join(args.out, "plots"), params=list(result.params)
+            )
     lines = [
         f"# planner sweep {result.problem.name}: {result.samples} targets (seed {result.seed})"
         + "".join(f", {k} in {list(v)}" for k, v in result.params.items()),
@@ -259,10 +311,7 @@ def _sweep(args, term) -> tuple[int, str]:
         f"wrote {result.table.num_rows} rows to {result.path} ({result.computed} cases computed, "
         f"{result.reused} reused, {result.failed_rows} failed rows)",
     ]
-    if args.plots:
-        written = sweep_plots.figures(
-            result.table, os.path.join(args.out, "plots"), params=list(result.params)
-        )
+    if written is not None:
         lines.append(f"wrote {len(written)} plots to {os.path.join(args.out, 'plots')}")
     text = "\n".join(lines)
     if args.check:
@@ -330,6 +379,29 @@ def _int_at_least(minimum: int):
 _positive_int, _nonnegative_int = _int_at_least(1), _int_at_least(0)
 
 
+_DESCRIPTION = """\
+Plan and compare reaching motions of redundant arms: the bio-inspired controllers
+(VITE, multi-referential) and the closed-form IK against the minimum-jerk optimum.
+PROBLEM is a problem file (.toml) or the name of a shipped problem."""
+
+_EPILOG = """\
+Exit codes: 0 ok, 1 failed solve or write (or an unmet --check), 2 bad input,
+128 + the signal's number when stopped: 130 (Ctrl-C), 143 (SIGTERM), 129 (SIGHUP).
+'planner COMMAND --help' shows a command's options."""
+
+
+def version() -> str:
+    """Return the toolkit's version: the installed distribution's, else ``planner.__version__``."""
+    import importlib.metadata
+
+    try:
+        return importlib.metadata.version("reach-planner")
+    except importlib.metadata.PackageNotFoundError:
+        import planner
+
+        return planner.__version__
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, with usage errors on one line (exit code 2)."""
 
@@ -341,12 +413,14 @@ def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser of the ``planner`` command and its subcommands."""
     parser = _Parser(
         prog="planner",
-        description=__doc__.split("\n\n")[0],
+        description=_DESCRIPTION,
+        epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser.add_argument("--version", action="version", version=f"planner {version()}")
+    sub = parser.add_subparsers(dest="command", required=True, title="commands", metavar="COMMAND")
 
-    p = sub.add_parser("list", help="list the shipped problems")
+    p = sub.add_parser("list", help="list the shipped problems (and the data package each needs)")
     p.set_defaults(func=_list)
 
     progress = _Parser(add_help=False)
@@ -413,32 +487,57 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
-class _Interrupts:
-    """SIGINT handling for one command.
+_STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
-    Ctrl-C raises KeyboardInterrupt *and* is remembered, so that a solver that turns the
-    interrupt into a failure status (IPOPT stops with "User_Requested_Stop" / an exception
-    in its callback, reported as NotConverged) is still reported as an interrupt.
+
+class _Interrupts:
+    """SIGINT, SIGTERM and SIGHUP handling for one command: each stops it as Ctrl-C does.
+
+    SIGINT raises KeyboardInterrupt; SIGTERM (``kill``, systemd, SLURM, Kubernetes) and
+    SIGHUP (the terminal closed) raise SIGINT in turn, so that they take the same road,
+    including through an IPOPT solve, which turns an exception of its Python callback into
+    a stopped solve and re-raises the interrupt only for SIGINT
+    (:mod:`planner.trajopt.nlp`). Every ``finally`` then runs: the staging folder is
+    removed, a sweep flushes its chunks and ends its workers. The first signal is
+    remembered (:attr:`signum`), so that a solver that turns the interrupt into a failure
+    status is still reported as an interrupt, with the exit code a shell gives for that
+    signal, 128 + its number (130, 143, 129).
     """
 
-    def __init__(self):
-        self.seen = False
-        self.previous = None
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.previous: dict = {}
 
     def _handler(self, signum, frame):
-        self.seen = True
+        if self.signum is None:
+            self.signum = signum
+        if signum != signal.SIGINT:
+            signal.raise_signal(signal.SIGINT)
+            return
         raise KeyboardInterrupt
 
+    @property
+    def seen(self) -> bool:
+        """Whether a stop signal arrived."""
+        return self.signum is not None
+
+    def report(self) -> tuple[int, str, str]:
+        """(exit code 128 + the signal's number, no output, the one line for stderr)."""
+        signum = self.signum or signal.SIGINT
+        name = "" if signum == signal.SIGINT else f" ({signal.Signals(signum).name})"
+        return 128 + signum, "", f"planner: interrupted{name}"
+
     def __enter__(self):
-        try:
-            self.previous = signal.signal(signal.SIGINT, self._handler)
-        except ValueError:  # not the main thread: leave the handler alone
-            self.previous = None
+        for signum in _STOP_SIGNALS:
+            try:
+                self.previous[signum] = signal.signal(signum, self._handler)
+            except ValueError:  # not the main thread: leave the handlers alone
+                break
         return self
 
     def __exit__(self, *exc):
-        if self.previous is not None:
-            signal.signal(signal.SIGINT, self.previous)
+        for signum, previous in self.previous.items():
+            signal.signal(signum, previous)
         return False
 
 
@@ -480,45 +579,47 @@ def _execute(args) -> tuple[int, str, str | None]:
                 with _quiet():
                     code, text = args.func(args, term)
                 return code, text, None
+            except KeyboardInterrupt:
+                return interrupts.report()
             except _Unmet as exc:
                 return 1, exc.text, f"planner: {_one_line(exc)}"
-            except KeyboardInterrupt:
-                return 130, "", "planner: interrupted"
-            except (InvalidInput, Unreachable) as exc:
-                if interrupts.seen:
-                    return 130, "", "planner: interrupted"
-                return 2, "", f"planner: error: {_one_line(exc)}"
-            except PlannerError as exc:
-                if interrupts.seen:
-                    return 130, "", "planner: interrupted"
-                return 1, "", f"planner: solve failed: {type(exc).__name__}: {_one_line(exc)}"
-            except MemoryError:
-                return 1, "", "planner: error: out of memory (make the problem smaller)"
-            except OSError as exc:
-                where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
-                reason = exc.strerror or _one_line(exc)
-                return 1, "", f"planner: error: cannot write output{where}: {reason}"
-            except Exception as exc:  # a bug: one line, not a traceback (PLANNER_DEBUG=1 shows it)
-                if interrupts.seen:
-                    return 130, "", "planner: interrupted"
-                if os.environ.get("PLANNER_DEBUG") == "1":
-                    raise
-                return (
-                    1,
-                    "",
-                    f"planner: internal error: {type(exc).__name__}: {_one_line(exc)}"
-                    " (please report it; PLANNER_DEBUG=1 shows the traceback)",
-                )
+            except Exception as exc:
+                if interrupts.seen:  # a solver's failure status from the interrupt: an interrupt
+                    return interrupts.report()
+                return _failure(exc)
     finally:
         if dup is not None:
             dup.close()
 
 
+def _failure(exc: Exception) -> tuple[int, str, str]:
+    """(exit code, no output, the one line for stderr) of a command that raised ``exc``."""
+    if isinstance(exc, (InvalidInput, Unreachable)):
+        return 2, "", f"planner: error: {_one_line(exc)}"
+    if isinstance(exc, PlannerError):
+        return 1, "", f"planner: solve failed: {type(exc).__name__}: {_one_line(exc)}"
+    if isinstance(exc, MemoryError):
+        return 1, "", "planner: error: out of memory (make the problem smaller)"
+    if isinstance(exc, OSError):
+        where = f" {exc.filename}" if getattr(exc, "filename", None) else ""
+        reason = exc.strerror or _one_line(exc)
+        return 1, "", f"planner: error: cannot write output{where}: {reason}"
+    if os.environ.get("PLANNER_DEBUG") == "1":  # a bug: one line, not a traceback
+        raise exc
+    return (
+        1,
+        "",
+        f"planner: internal error: {type(exc).__name__}: {_one_line(exc)}"
+        " (please report it; PLANNER_DEBUG=1 shows the traceback)",
+    )
+
+
 def main(argv=None) -> int:
     """Run the ``planner`` command and return its exit code.
 
-    Exit codes: 0 ok, 1 failed solve or write, 2 bad input, 130 interrupted. Prints the
-    command's output on stdout and at most one line on stderr.
+    Exit codes: 0 ok, 1 failed solve or write, 2 bad input, 128 + the signal's number when
+    stopped by SIGINT (130), SIGTERM (143) or SIGHUP (129). Prints the command's output on
+    stdout and at most one line on stderr (``compare --json`` adds one per skipped problem).
     """
     args = build_parser().parse_args(argv)
     code, text, line = _execute(args)
@@ -529,8 +630,11 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # stdout closed early (e.g. `planner list | head`): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+    except OSError:  # the terminal is gone (after SIGHUP): the exit code is all that is left
+        return code
     if line is not None:
-        print(line, file=sys.stderr)
+        with contextlib.suppress(OSError):
+            print(line, file=sys.stderr)
     return code
 
 

@@ -1,7 +1,9 @@
-"""The ``planner`` command under Ctrl-C and a full disk.
+"""The ``planner`` command under Ctrl-C, SIGTERM, SIGHUP, SIGKILL and a full disk.
 
-Ctrl-C: exit 130 and one line "interrupted" (not a solver failure). A write error: exit 1 and one
-line. Never a mixed output set (the previous set intact, or the complete new one).
+A stop signal: exit 128 + its number (130 SIGINT, 143 SIGTERM, 129 SIGHUP) and one line
+"interrupted" (not a solver failure), no process left, no staging folder left. A killed run's
+staging folder is removed by the next run, never one in use. A write error: exit 1 and one line.
+Never a mixed output set (the previous set intact, or the complete new one).
 """
 
 from __future__ import annotations
@@ -16,9 +18,11 @@ import textwrap
 import time
 import uuid
 
+import process_group
 import pytest
 from conftest import HOAP2_REACH
 
+from planner import _atomic
 from planner.cli import main
 
 SMALL = (
@@ -42,16 +46,19 @@ def write(tmp_path, knots):
     return str(path)
 
 
-def interrupt_when(args, phrase: str, *, delay: float, timeout: float = 120.0):
-    """Run ``python -m planner.cli ARGS --progress``; send SIGINT ``delay`` s after ``phrase`` appears.
+def interrupt_when(args, phrase: str, *, delay: float, sig=signal.SIGINT, timeout: float = 120.0):
+    """Run ``python -m planner.cli ARGS --progress``; send ``sig`` ``delay`` s after ``phrase`` appears.
 
-    ``phrase`` is looked for in its progress output. Returns (exit code, stdout, stderr).
+    ``phrase`` is looked for in its progress output. The command leads its own process group;
+    once it has ended, no process of that group may be running. Returns (exit code, stdout,
+    stderr).
     """
     proc = subprocess.Popen(
         [sys.executable, "-m", "planner.cli", *args, "--progress"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         bufsize=0,
+        start_new_session=True,
     )
     err, end = b"", time.monotonic() + timeout
     try:
@@ -63,13 +70,20 @@ def interrupt_when(args, phrase: str, *, delay: float, timeout: float = 120.0):
                 assert chunk, f"the command ended before {phrase!r}: {err!r}"
                 err += chunk
         time.sleep(delay)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         out, rest = proc.communicate(timeout=timeout)
+        left = process_group.wait_until_gone(proc.pid) if os.path.isdir("/proc") else []
     finally:
+        process_group.kill_group(proc.pid)
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+    assert left == [], f"left behind: {left}"
     return proc.returncode, out.decode(), (err + rest).decode()
+
+
+def _line(sig) -> str:
+    return "planner: interrupted" + ("" if sig == signal.SIGINT else f" ({signal.Signals(sig).name})")
 
 
 def final_line(stderr: str) -> str:
@@ -78,36 +92,97 @@ def final_line(stderr: str) -> str:
     return stderr.split("\r")[-1].strip()
 
 
-def test_sigint_during_ipopt_is_an_interrupt_and_keeps_the_old_set(tmp_path):
-    """400 knots: the baseline's IPOPT solve lasts seconds; Ctrl-C 0.5 s into it."""
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_ipopt_is_an_interrupt_and_keeps_the_old_set(tmp_path, sig):
+    """400 knots: the baseline's IPOPT solve lasts seconds; the signal 0.5 s into it.
+
+    SIGTERM takes Ctrl-C's road through the solve (IPOPT turns an exception of its callback into
+    a stopped solve): exit 143, not a solver failure, not a run that goes on.
+    """
     out = tmp_path / "out"
     (out / "small").mkdir(parents=True)
     (out / "small" / "old.csv").write_text("previous run\n")
     code, stdout, stderr = interrupt_when(
-        ["run", write(tmp_path, 400), "--out", str(out)], "small: optimal", delay=0.5
+        ["run", write(tmp_path, 400), "--out", str(out)], "small: optimal", delay=0.5, sig=sig
     )
-    assert code == 130, stderr
-    assert final_line(stderr) == "planner: interrupted"
+    assert code == 128 + sig, stderr
+    assert final_line(stderr) == _line(sig)
     assert "NotConverged" not in stderr and "Traceback" not in stderr and stdout == ""
     assert sorted(os.listdir(out)) == ["small"]  # no staging folder left
     assert os.listdir(out / "small") == ["old.csv"]
     assert (out / "small" / "old.csv").read_text() == "previous run\n"
 
 
-def test_sigint_during_plotting_keeps_the_old_set(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_during_plotting_keeps_the_old_set_and_leaves_no_staging(tmp_path, sig):
+    """``compare`` stopped while it writes its PNGs: the half-written set and its staging folder go."""
     out = tmp_path / "out"
     (out / "plots").mkdir(parents=True)
     (out / "report.md").write_text("old report\n")
     (out / "plots" / "old.png").write_bytes(b"old")
     (out / "notes.txt").write_text("not ours\n")
     code, stdout, stderr = interrupt_when(
-        ["compare", write(tmp_path, 12), "--out", str(out)], "writing files", delay=0.05
+        ["compare", write(tmp_path, 12), "--out", str(out)], "writing files", delay=0.05, sig=sig
     )
-    assert code == 130, stderr
-    assert final_line(stderr) == "planner: interrupted"
+    assert code == 128 + sig, stderr
+    assert final_line(stderr) == _line(sig)
     assert sorted(os.listdir(out)) == ["notes.txt", "plots", "report.md"]
     assert (out / "report.md").read_text() == "old report\n"
     assert os.listdir(out / "plots") == ["old.png"]
+
+
+def test_a_killed_runs_staging_is_removed_by_the_next_run(tmp_path, capsys):
+    """SIGKILL while the plots are written leaves the staging folder; the next ``compare`` removes it."""
+    out = tmp_path / "out"
+    problem = write(tmp_path, 12)
+    code, _, _ = interrupt_when(
+        ["compare", problem, "--out", str(out)], "writing files", delay=0.3, sig=signal.SIGKILL
+    )
+    assert code == -signal.SIGKILL
+    stale = [n for n in os.listdir(out) if n.startswith(_atomic.STAGE_PREFIX)]
+    assert len(stale) == 1 and os.listdir(out / stale[0]), "the killed run left no staging to clean"
+    assert main(["compare", problem, "--out", str(out), "--no-plots"]) == 0
+    capsys.readouterr()
+    assert sorted(os.listdir(out)) == ["report.csv", "report.json", "report.md"]
+
+
+HOLD_STAGE = """
+import sys
+from planner._atomic import OutputSet
+stage = OutputSet(sys.argv[1])
+open(stage.path("report.md"), "w").write("half")
+print(stage.stage, flush=True)
+sys.stdin.read()
+"""
+
+
+def test_a_staging_folder_in_use_is_never_removed(tmp_path):
+    """Another process's live staging folder survives every cleaning; once it is killed, it goes.
+
+    The owner's lock is the proof (not a recorded pid, which the system may reuse).
+    """
+    out = tmp_path / "out"
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD_STAGE, str(out)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        stage = holder.stdout.readline().strip()
+        assert os.path.isfile(os.path.join(stage, "report.md"))
+        for _ in range(2):
+            mine = _atomic.OutputSet(out)  # cleans the stale staging of the folder
+            assert _atomic.remove_stale_stages(out) == []
+            assert os.path.isfile(os.path.join(stage, "report.md"))
+            mine.abort()
+        assert _atomic.FolderLock.owner(os.path.join(stage, ".planner-owner")) == holder.pid
+    finally:
+        holder.kill()
+        holder.wait(timeout=30)
+    legacy = out / ".planner-tmp-legacy"  # an older version's: no lock file, nothing proves it stale
+    legacy.mkdir()
+    mine = _atomic.OutputSet(out)
+    assert not os.path.exists(stage) and legacy.is_dir()
+    assert sorted(os.listdir(out)) == sorted([os.path.basename(mine.stage), legacy.name])
+    mine.abort()
 
 
 def test_a_complete_run_replaces_the_whole_old_set(tmp_path, capsys):

@@ -1,10 +1,12 @@
 """planner.sweep: targets, case ids, rows against a full run of the problem, failures as rows.
 
 Also the [sweep] quantile checks, the CLI, and an interrupted sweep resumed to the same table
-(SIGINT and SIGKILL).
+(SIGINT, SIGTERM, SIGHUP and SIGKILL), with no process left behind; stale temporary files removed;
+one sweep at a time in a folder.
 """
 
 import dataclasses
+import json
 import os
 import signal
 import subprocess
@@ -12,6 +14,7 @@ import sys
 import time
 
 import numpy as np
+import process_group
 import pyarrow.parquet as pq
 import pytest
 from conftest import HOAP2_REACH
@@ -241,7 +244,7 @@ def test_cli_errors_are_one_line_before_work(tiny, tmp_path, capsys):
     assert cli.main(["sweep", tiny, "--out", str(tmp_path / "o"), "--check"]) == 2  # no [sweep.expect]
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and all(line.startswith("planner: error: ") for line in err)
-    assert not os.path.exists(tmp_path / "o" / "sweep.parquet")
+    assert not os.path.exists(tmp_path / "o")  # a refused sweep writes nothing, not even chunks/
     with pytest.raises(SystemExit) as exc:
         cli.main(["sweep", tiny, "--workers", "2", "--scheduler", "tcp://x:1"])
     assert exc.value.code == 2
@@ -264,12 +267,37 @@ def _wait_for_chunks(out, proc, count):
     raise AssertionError("the sweep wrote no chunks in time")
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
-def test_an_interrupted_sweep_resumes_to_the_same_table(reference, tmp_path, sig):
-    """Killed after two chunks of three rows, then run again: only the missing cases are computed.
+def _stop(proc, sig, *, group: bool = False):
+    """Send ``sig`` to the sweep (or its whole process group); return (exit code, processes left)."""
+    try:
+        (os.killpg if group else os.kill)(proc.pid, sig)
+        code = proc.wait(timeout=30)
+        left = process_group.wait_until_gone(proc.pid) if os.path.isdir("/proc") else []
+    finally:  # a safety net: nothing of the sweep's session survives the test
+        process_group.kill_group(proc.pid)
+        proc.wait(timeout=30)
+    return code, left
 
-    SIGINT: Ctrl-C, exit 130; SIGKILL: no chance to flush. The table equals the uninterrupted one,
-    no row twice.
+
+def _said(proc, sig) -> bool:
+    """The sweep printed the one line of an interrupt by ``sig`` and nothing else on stderr."""
+    name = "" if sig == signal.SIGINT else f" ({signal.Signals(sig).name})"
+    return proc.stderr.read().decode().strip() == f"planner: interrupted{name}"
+
+
+def _temporary(out) -> list[str]:
+    folders = [out, out / "chunks"]
+    return [f for d in folders if d.is_dir() for f in os.listdir(d) if f.startswith(".tmp-")]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
+def test_an_interrupted_sweep_resumes_to_the_same_table(reference, tmp_path, sig):
+    """Stopped after two chunks of three rows, then run again: only the missing cases are computed.
+
+    SIGINT (Ctrl-C) and SIGTERM (``kill``): exit 128 + the signal's number and one line. SIGKILL:
+    no chance to flush. After each, no process of the sweep's group is left (its forkserver, pool
+    worker and resource tracker end with it, within seconds), and the rerun's table equals the
+    uninterrupted one, no row twice.
     """
     tiny, reference = reference
     samples = SAMPLES
@@ -277,18 +305,14 @@ def test_an_interrupted_sweep_resumes_to_the_same_table(reference, tmp_path, sig
     proc = _start(tiny, out, samples)
     try:
         _wait_for_chunks(out, proc, 2)
-        os.kill(proc.pid, sig)
-        code = proc.wait(timeout=30)
-    finally:  # the sweep's session: its pool's workers outlive a SIGKILLed parent
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        proc.wait(timeout=30)
-    if sig == signal.SIGINT:
-        assert code == 130 and proc.stderr.read().decode().strip() == "planner: interrupted"
-    else:
+    finally:
+        code, left = _stop(proc, sig)
+    assert left == [], f"left behind by the sweep: {left}"
+    if sig == signal.SIGKILL:
         assert code == -signal.SIGKILL
+    else:
+        assert code == 128 + sig and _said(proc, sig)
+        assert _temporary(out) == []
     assert not (out / "sweep.parquet").exists()
     from planner.sweep.store import Store
 
@@ -300,4 +324,98 @@ def test_an_interrupted_sweep_resumes_to_the_same_table(reference, tmp_path, sig
     assert resumed.table.equals(reference)
     assert len(set(_keys(resumed.table))) == resumed.table.num_rows  # no row twice
     assert pq.read_table(out / "sweep.parquet").equals(reference)
-    assert not [c for c in os.listdir(out / "chunks") if c.endswith(".parquet")]
+    assert not (out / "chunks").exists()  # every chunk is in the table now
+
+
+@pytest.mark.parametrize(("sig", "group"), [(signal.SIGHUP, False), (signal.SIGTERM, True)])
+def test_hangup_and_group_sigterm_leave_no_process_and_no_temporary_file(tiny, tmp_path, sig, group):
+    """SIGHUP (the terminal closed), and SIGTERM to the whole group (systemd, ``kill -- -PGID``).
+
+    The workers ignore both and the sweep ends them: exit 128 + the signal's number, one line, no
+    process of the group left, no temporary file, the finished cases on disk.
+    """
+    out = tmp_path / "run"
+    proc = _start(tiny, out, SAMPLES)
+    try:
+        _wait_for_chunks(out, proc, 1)
+    finally:
+        code, left = _stop(proc, sig, group=group)
+    assert left == [], f"left behind by the sweep: {left}"
+    assert code == 128 + sig and _said(proc, sig)
+    assert _temporary(out) == []
+    from planner.sweep.store import Store
+
+    assert len(Store(out, {}).done()) > 0
+
+
+def test_a_killed_sweeps_temporary_files_are_removed_by_the_next(tiny, tmp_path):
+    """The half-written chunk and table a SIGKILL leaves (``.tmp-*``) go; other files stay."""
+    out = tmp_path / "run"
+    (out / "chunks").mkdir(parents=True)
+    left = [out / "chunks" / ".tmp-a1b2c3.parquet", out / ".tmp-d4e5f6.parquet"]
+    for path in left:
+        path.write_bytes(b"PAR1 half a file")
+    (out / "notes.txt").write_text("not the sweep's\n")
+    result = sweep(tiny, out=out, samples=1, workers=1)
+    assert result.computed == 3 and not any(p.exists() for p in left)
+    assert sorted(os.listdir(out)) == [".planner-sweep.lock", "notes.txt", "sweep.parquet", "timings.jsonl"]
+
+
+HOLD = """
+import sys
+from planner._atomic import FolderLock
+lock = FolderLock.acquire(sys.argv[1])
+print("held" if lock else "busy", flush=True)
+sys.stdin.read()
+"""
+
+
+def test_a_folder_another_sweep_holds_is_refused_at_once(tiny, tmp_path, capsys):
+    """While another process holds the folder's lock: one line naming it, exit 2, nothing written."""
+    out = tmp_path / "run"
+    out.mkdir()
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD, str(out / ".planner-sweep.lock")],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert cli.main(["sweep", tiny, "--samples", "1", "--workers", "1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.splitlines()
+        assert len(err) == 1 and f"another sweep (pid {holder.pid}) is writing into this folder" in err[0]
+        assert sorted(os.listdir(out)) == [".planner-sweep.lock"]
+        with pytest.raises(pl.InvalidInput, match="another sweep"):
+            sweep(tiny, out=out, samples=1, workers=1)
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=30)
+    assert sweep(tiny, out=out, samples=1, workers=1).computed == 3  # released with its process
+
+
+def test_two_sweeps_into_one_folder_compute_each_case_once(reference, tmp_path):
+    """Started together: one computes, the other is refused (or, if it came late, reuses every case).
+
+    Either way every case is computed once: one timing line per case, none twice, and the table
+    is the uninterrupted one.
+    """
+    tiny, reference = reference
+    out = tmp_path / "run"
+    procs = [_start(tiny, out, SAMPLES) for _ in range(2)]
+    try:
+        results = [(p.wait(timeout=300), p.stdout.read().decode(), p.stderr.read().decode()) for p in procs]
+    finally:
+        for p in procs:
+            process_group.kill_group(p.pid)
+            p.wait(timeout=30)
+    codes = sorted(code for code, _, _ in results)
+    refused = [err for code, _, err in results if code != 0]
+    assert codes in ([0, 0], [0, 2]), results
+    if refused:
+        assert len(refused[0].splitlines()) == 1 and "another sweep (pid " in refused[0]
+    else:  # the second one started after the first had finished
+        assert any(f"(0 cases computed, {SAMPLES * 3} reused" in o for _, o, _ in results), results
+    ids = [json.loads(line)["case_id"] for line in (out / "timings.jsonl").read_text().splitlines()]
+    assert len(ids) == len(set(ids)) == SAMPLES * 3
+    assert pq.read_table(out / "sweep.parquet").equals(reference)

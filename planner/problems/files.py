@@ -374,7 +374,14 @@ DATA_PACKAGES = {
 
 
 class MissingDataPackage(ProblemFileError):
-    """The problem's URDF is in a data package that is not installed (``reach-planner[robots]``)."""
+    """The problem's URDF is in a data package that is not installed (``reach-planner[robots]``).
+
+    Its :attr:`package` names the distribution.
+    """
+
+    def __init__(self, message: str, *, package: str | None = None, **where):
+        super().__init__(message, **where)
+        self.package = package
 
 
 def _package_file(table, package: str, file: str) -> str:
@@ -388,6 +395,7 @@ def _package_file(table, package: str, file: str) -> str:
         raise MissingDataPackage(
             f"{table.where(key)}: the data package {package!r} is not installed "
             "(pip install 'reach-planner[robots]')",
+            package=package,
             path=table.path,
             key=key,
         ) from None

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from planner.errors import ProblemFileError
 
-__all__ = ["shipped_dir", "shipped", "missing_packages", "resolve"]
+__all__ = ["shipped_dir", "shipped", "read_table", "missing_packages", "resolve"]
 
 
 def shipped_dir() -> Path:
@@ -33,6 +33,21 @@ def shipped() -> list[str]:
     return sorted(p.stem for p in shipped_dir().glob("*.toml"))
 
 
+def read_table(name: str) -> dict:
+    """Return the TOML table of the shipped problem ``name``, not validated.
+
+    What :func:`planner.problems.load` reads; for describing a problem that cannot be
+    loaded here (its data package is missing, :func:`missing_packages`).
+    """
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # Python 3.10
+        import tomli as tomllib
+
+    with open(shipped_dir() / f"{name}.toml", "rb") as fh:
+        return tomllib.load(fh)
+
+
 def missing_packages() -> dict[str, str]:
     """Return the shipped problems whose URDF is in a data package that is not installed.
 
@@ -41,15 +56,9 @@ def missing_packages() -> dict[str, str]:
     """
     import importlib.metadata
 
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # Python 3.10
-        import tomli as tomllib
-
     out = {}
     for name in shipped():
-        with open(shipped_dir() / f"{name}.toml", "rb") as fh:
-            package = tomllib.load(fh).get("robot", {}).get("package")
+        package = read_table(name).get("robot", {}).get("package")
         if isinstance(package, str):
             try:
                 importlib.metadata.distribution(package)
@@ -61,14 +70,19 @@ def missing_packages() -> dict[str, str]:
 def resolve(path_or_name) -> str:
     """Return the path to a problem file.
 
-    ``path_or_name`` itself when it is an existing file; else the shipped problem of that
-    name, given bare (``hoap2_central_reach``, with or without ``.toml``) or as the
+    ``path_or_name`` itself when it is an existing file (a folder is refused); else the
+    shipped problem of that name, given bare (``hoap2_central_reach``, with or without ``.toml``) or as the
     repository path ``problems/<name>.toml`` (so the README's commands work from any
     directory).
     """
     text = os.fspath(path_or_name)
     if os.path.isfile(text):
         return text
+    if os.path.isdir(text):
+        raise ProblemFileError(
+            f"{text}: is a folder, not a problem file (give a .toml file or a shipped problem's name)",
+            path=text,
+        )
     parts = Path(text).parts
     bare = len(parts) == 1 or (len(parts) == 2 and parts[0] == "problems")
     stem = parts[-1][:-5] if parts and parts[-1].endswith(".toml") else (parts[-1] if parts else "")

@@ -33,6 +33,7 @@ arguments computes only the cases that have no rows there yet.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 from dataclasses import dataclass, field
@@ -185,13 +186,16 @@ def run(
     script's main module in each worker: a script calling this with local workers (or a
     LocalCluster) needs the ``if __name__ == "__main__":`` guard.
 
-    The folder is checked writable before any work. Finished cases are written in chunks
-    of at least ``chunk_rows`` rows, or of whatever finished within ``flush_seconds``,
-    and on an interruption (Ctrl-C) before it propagates; so a killed sweep loses the
-    cases in flight and at most ``flush_seconds`` of finished ones. Cases already in
-    ``out`` are not computed again.
+    The folder is checked writable before any work, and created and held only once the
+    arguments are valid (a refused sweep writes nothing): one sweep at a time writes into
+    ``out``, another one started there meanwhile is refused
+    (:func:`planner.sweep.store.holding`). Finished cases are written in chunks of at
+    least ``chunk_rows`` rows, or of whatever finished within ``flush_seconds``, and on an
+    interruption (Ctrl-C, or SIGTERM / SIGHUP under the ``planner`` command) before it
+    propagates; so a killed sweep loses the cases in flight and at most ``flush_seconds``
+    of finished ones. Cases already in ``out`` are not computed again.
     """
-    from planner.sweep.store import Store, check_out
+    from planner.sweep.store import Store, check_out, holding
 
     check_out(out)
     if scheduler is not None and client is not None:
@@ -201,24 +205,27 @@ def run(
     prob, spec, samples, seed, params, grid = prepare(
         problem, samples=samples, seed=seed, params=params, min_distance=min_distance
     )
-    store = Store(out, params)
-    done = store.done()
-    todo = [c for c in grid if c.id not in done]
-    total, finished, failed = len(grid), len(grid) - len(todo), 0
-    report = progress or (lambda done, total, failed: None)
-    report(finished, total, failed)
-    try:
-        if todo:
-            for _case, (rows, timing) in _results(todo, workers=workers, scheduler=scheduler, client=client):
-                store.add(rows, timing)
-                finished += 1
-                failed += any(r["status"] != "ok" for r in rows)
-                if store.due(rows=chunk_rows, seconds=flush_seconds):
-                    store.flush()
-                report(finished, total, failed)
-    finally:
-        store.flush()
-    table = store.finish([c.id for c in grid])
+    with holding(out) as folder:
+        store = Store(folder, params)
+        done = store.done()
+        todo = [c for c in grid if c.id not in done]
+        total, finished, failed = len(grid), len(grid) - len(todo), 0
+        report = progress or (lambda done, total, failed: None)
+        report(finished, total, failed)
+        try:
+            if todo:
+                results = _results(todo, workers=workers, scheduler=scheduler, client=client)
+                with contextlib.closing(results):  # its workers end here, however the loop ends
+                    for _case, (rows, timing) in results:
+                        store.add(rows, timing)
+                        finished += 1
+                        failed += any(r["status"] != "ok" for r in rows)
+                        if store.due(rows=chunk_rows, seconds=flush_seconds):
+                            store.flush()
+                        report(finished, total, failed)
+        finally:
+            store.flush()
+        table = store.finish([c.id for c in grid])
     failed_rows = sum(s != "ok" for s in table.column("status").to_pylist())
     return SweepResult(
         table=table,

@@ -36,7 +36,9 @@ import contextlib
 import dataclasses
 import multiprocessing
 import os
+import select
 import signal
+import threading
 import time
 import warnings
 
@@ -193,9 +195,48 @@ def run_case(case) -> tuple[list[dict], dict]:
     return rows, {"case_id": case.id, "seconds": seconds, "worker": f"{os.uname().nodename}:{os.getpid()}"}
 
 
-def _ignore_sigint() -> None:
-    """Pool initializer: Ctrl-C is the parent's to handle (it cancels the pool)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _worker_init(parent: int) -> None:
+    """Pool initializer: the stop signals are the parent's to handle, and the worker ends with it.
+
+    SIGINT, SIGTERM and SIGHUP are ignored (a terminal's Ctrl-C or hangup, or a
+    ``kill`` of the whole process group, reaches the workers too: the parent ends them,
+    :func:`_stop`); a daemon thread ends the worker when the process ``parent`` ends,
+    even by SIGKILL (else the worker, and through it the forkserver and the resource
+    tracker, would wait for work forever).
+    """
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
+    threading.Thread(target=_exit_with, args=(parent,), name="planner-parent-watch", daemon=True).start()
+
+
+def _running(pid: int) -> bool:
+    """Whether the process ``pid`` exists and has not ended (a zombie has)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except (OSError, IndexError):
+        return True
+
+
+def _exit_with(parent: int) -> None:
+    """Wait until the process ``parent`` ends, then end this process at once (``os._exit``)."""
+    try:
+        fd = os.pidfd_open(parent)  # Linux ≥ 5.3: readable when the process ends
+    except ProcessLookupError:
+        os._exit(1)
+    except (AttributeError, OSError):
+        while _running(parent):
+            time.sleep(0.5)
+    else:
+        select.select([fd], [], [])
+    os._exit(1)
 
 
 def _context():
@@ -204,12 +245,16 @@ def _context():
 
 
 def _stop(pool: cf.ProcessPoolExecutor) -> None:
-    """Cancel the queued cases and end the pool's worker processes (those we started)."""
+    """Cancel the queued cases and end the pool's worker processes (those we started).
+
+    SIGKILL: a worker ignores SIGTERM (:func:`_worker_init`) and its case in flight is
+    discarded anyway.
+    """
     processes = list(getattr(pool, "_processes", {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
     for proc in processes:
         with contextlib.suppress(Exception):
-            proc.terminate()
+            proc.kill()
     for proc in processes:
         with contextlib.suppress(Exception):
             proc.join(timeout=5)
@@ -226,7 +271,9 @@ def local_results(cases, workers: int, *, window: int | None = None):
     """
     window = window or 4 * workers
     todo = iter(cases)
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_ignore_sigint)
+    pool = cf.ProcessPoolExecutor(
+        max_workers=workers, mp_context=_context(), initializer=_worker_init, initargs=(os.getpid(),)
+    )
     pending: dict = {}
     lost = 0
     try:

@@ -7,35 +7,38 @@ Layout of the output folder ``DIR``:
 
 * ``DIR/chunks/chunk-<hash>.parquet``: rows of finished cases, each chunk written to a
   temporary file and renamed into place (a reader never sees a partial chunk; ``<hash>``
-  is a digest of the chunk's case ids);
+  is a digest of the chunk's case ids); the folder exists while there are chunks;
 * ``DIR/sweep.parquet``: the table of the whole grid, one row per (case, row name),
   sorted by case id then row name, written atomically when every case of the grid has
   its rows; the chunks it holds are then removed;
 * ``DIR/timings.jsonl``: one JSON line per case computed (case id, seconds, worker), the
-  only wall-clock record (it is not part of the table).
+  only wall-clock record (it is not part of the table);
+* ``DIR/.planner-sweep.lock``: the lock of the folder (:func:`holding`): one sweep at a
+  time writes into ``DIR``; a second one is refused at once, with the first one's pid.
 
 A case is *done* when its id is in ``sweep.parquet`` or in a chunk; a sweep run again
-with the same arguments computes only the cases that are not (a case whose rows were
-written twice, by two runs racing, is kept once: its rows are identical).
+with the same arguments computes only the cases that are not. The temporary files a
+killed sweep leaves (``.tmp-*``) are removed by the next sweep that holds the folder.
 """
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import hashlib
 import json
 import os
 import tempfile
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from planner._atomic import atomic_path
+from planner._atomic import FolderLock, atomic_path
 from planner.errors import InvalidInput
 
-__all__ = ["METRICS", "schema", "check_out", "Store"]
+__all__ = ["METRICS", "schema", "check_out", "holding", "Store", "LOCK"]
 
 # metric columns and their types (planner.problems.runner's metrics of a row)
 METRICS = {
@@ -54,6 +57,9 @@ METRICS = {
     "final_error": pa.float64(),
 }
 TABLE = "sweep.parquet"
+LOCK = ".planner-sweep.lock"
+_LEFTOVERS = (".", "chunks", "plots")  # folders of DIR where a killed sweep may leave .tmp-* files
+_HELD: dict[str, list] = {}  # folder → [its FolderLock, how many holders in this process]
 
 
 def schema(param_keys: Iterable[str]) -> pa.Schema:
@@ -85,30 +91,88 @@ def schema(param_keys: Iterable[str]) -> pa.Schema:
 
 
 def check_out(folder) -> str:
-    """Create ``folder`` (and its ``chunks/``) and prove it writable by a probe file.
+    """Prove that a sweep can write into ``folder`` (created if missing) without creating anything.
 
-    Else raises :class:`~planner.errors.InvalidInput`; returns its absolute path.
+    A probe folder is made and removed in ``folder``, or in its nearest existing parent
+    when it does not exist yet. Else raises :class:`~planner.errors.InvalidInput`; returns
+    the absolute path.
     """
     folder = os.path.abspath(os.fspath(folder))
+    probe = folder
+    while not os.path.lexists(probe):
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        raise InvalidInput(f"--out {folder}: cannot write there: {probe} is not a folder")
     try:
-        os.makedirs(os.path.join(folder, "chunks"), exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".probe-", dir=folder)
-        os.close(fd)
-        os.remove(probe)
+        os.rmdir(tempfile.mkdtemp(prefix=".probe-", dir=probe))
     except OSError as exc:
         raise InvalidInput(f"--out {folder}: cannot write there: {exc.strerror or exc}") from None
     return folder
 
 
+def _remove_leftovers(folder: str) -> None:
+    """Remove the temporary files (``.tmp-*``) a killed sweep left in ``folder``."""
+    for sub in _LEFTOVERS:
+        for path in glob.glob(os.path.join(folder, sub, ".tmp-*")):
+            with contextlib.suppress(OSError):
+                os.remove(path)
+
+
+@contextlib.contextmanager
+def holding(folder) -> Iterator[str]:
+    """Hold the sweep folder ``folder`` for this process while the block runs; yield its absolute path.
+
+    The folder is created if missing and locked (:class:`planner._atomic.FolderLock` on
+    :data:`LOCK`); re-entrant within one process. A folder another process holds raises
+    :class:`~planner.errors.InvalidInput` at once (with its pid), before anything is
+    written. Once held, the temporary files of a killed sweep are removed. A folder this
+    call created is removed again when the block fails (a refused sweep leaves nothing).
+    """
+    folder = os.path.abspath(os.fspath(folder))
+    key = os.path.realpath(folder)
+    if key in _HELD:
+        _HELD[key][1] += 1
+        try:
+            yield folder
+        finally:
+            _HELD[key][1] -= 1
+        return
+    created = not os.path.isdir(folder)
+    try:
+        os.makedirs(folder, exist_ok=True)
+        lock = FolderLock.acquire(os.path.join(folder, LOCK))
+    except OSError as exc:
+        raise InvalidInput(f"--out {folder}: cannot write there: {exc.strerror or exc}") from None
+    if lock is None:
+        pid = FolderLock.owner(os.path.join(folder, LOCK))
+        who = f"another sweep (pid {pid})" if pid else "another sweep"
+        raise InvalidInput(
+            f"--out {folder}: {who} is writing into this folder; wait for it to end or give another --out"
+        )
+    _HELD[key] = [lock, 1]
+    failed = True
+    try:
+        _remove_leftovers(folder)
+        yield folder
+        failed = False
+    finally:
+        del _HELD[key]
+        with contextlib.suppress(OSError):
+            if failed and created and os.listdir(folder) == [LOCK]:
+                os.remove(lock.path)
+                os.rmdir(folder)
+        lock.release()
+
+
 class Store:
     """The rows of one sweep in ``folder``, for the columns of :func:`schema`.
 
-    ``folder`` is checked writable at construction, before any work; ``param_keys``: the
-    swept keys.
+    ``folder``: an existing folder (held by :func:`holding` while rows are written);
+    ``param_keys``: the swept keys.
     """
 
     def __init__(self, folder: str, param_keys: Iterable[str]) -> None:
-        self.folder = check_out(folder)
+        self.folder = os.path.abspath(os.fspath(folder))
         self.schema = schema(param_keys)
         self.pending: list[dict] = []
         self.timings: list[dict] = []
@@ -167,9 +231,15 @@ class Store:
             os.path.join(self.folder, "chunks", f"chunk-{name}.parquet"), suffix=".parquet"
         ) as tmp:
             pq.write_table(table, tmp)
-        with open(os.path.join(self.folder, "timings.jsonl"), "a", encoding="utf-8") as fh:
-            for t in self.timings:
-                fh.write(json.dumps(t) + "\n")
+        lines = "".join(json.dumps(t) + "\n" for t in self.timings).encode()
+        fd = os.open(
+            os.path.join(self.folder, "timings.jsonl"), os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644
+        )
+        try:  # whole lines in one write each time (a killed sweep leaves no half line)
+            while lines:
+                lines = lines[os.write(fd, lines) :]
+        finally:
+            os.close(fd)
         self.pending, self.timings = [], []
 
     def assemble(self, case_ids) -> pa.Table:
@@ -199,7 +269,7 @@ class Store:
     def finish(self, case_ids) -> pa.Table:
         """Write ``sweep.parquet`` (atomically) with the cases ``case_ids``; return the table.
 
-        The chunks whose cases are all in it are then removed.
+        The chunks whose cases are all in it are then removed (and ``chunks/`` when empty).
         """
         table = self.assemble(case_ids)
         with atomic_path(self.table_path, suffix=".parquet") as tmp:
@@ -209,4 +279,6 @@ class Store:
             t = self._read(path)
             if t is not None and set(t.column("case_id").to_pylist()) <= wanted:
                 os.remove(path)
+        with contextlib.suppress(OSError):
+            os.rmdir(os.path.join(self.folder, "chunks"))
         return table

@@ -113,7 +113,7 @@ class ArmarIK:
         """Return the state to pickle: without the loaded library and the cache of shrunk solvers."""
         # pickled without the loaded library: the receiving process builds its own (or, without
         # a compiler there, keeps the Python implementation)
-        state = dict(self.__dict__, _native=None, _inner={})
+        state: dict = dict(self.__dict__, _native=None, _inner={})
         return state
 
     def __setstate__(self, state: dict) -> None:
