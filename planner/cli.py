@@ -106,7 +106,8 @@ def _list(args, term) -> tuple[int, str]:
         lines.append(f"{'':<{width}}  controllers: {ctrls}")
         if needs:
             lines.append(f"{'':<{width}}  {needs}")
-    extra = f"; {len(missing)} need a data package not installed here" if missing else ""
+    verb = "needs" if len(missing) == 1 else "need"
+    extra = f"; {len(missing)} {verb} a data package not installed here" if missing else ""
     lines.append(f"\n{len(rows)} problems in {problems.shipped_dir()}{extra}")
     return 0, "\n".join(lines)
 
