@@ -90,6 +90,8 @@ __all__ = [
     "MIN_TOL",
     "MAX_DERIVATIVE",
     "show",
+    "fmt",
+    "fmt_vector",
     "check_number",
     "check_positive",
     "check_count",
@@ -142,6 +144,19 @@ MAX_DERIVATIVE = 1e20
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
 
 
+def fmt(x) -> str:
+    """Format a number for a message: ``%.6g`` (1e+308 stays 1e+308, never inf or 309 digits)."""
+    try:
+        return f"{float(x):.6g}"
+    except (TypeError, ValueError, OverflowError):
+        return show(x)
+
+
+def fmt_vector(v) -> str:
+    """Format a vector for a message, each entry by :func:`fmt`: ``[0.14, 0.03, -1e+308]``."""
+    return "[" + ", ".join(fmt(x) for x in np.ravel(v)) + "]"
+
+
 def show(value) -> str:
     """Describe ``value`` briefly for an error message (never its whole content)."""
     if isinstance(value, str):
@@ -158,7 +173,8 @@ def show(value) -> str:
     if isinstance(value, dict):
         return "a table"
     if isinstance(value, np.ndarray):
-        return f"an array of shape {value.shape}"
+        kind = "an array" if type(value) is np.ndarray else f"a {type(value).__name__}"
+        return f"{kind} of shape {value.shape}"
     return f"a {type(value).__name__}"
 
 
@@ -323,13 +339,29 @@ def _size_of(value) -> int | None:
     return None
 
 
-def _as_float(value, name: str, want: str) -> np.ndarray:
-    """Return ``value`` as a float ndarray (not a subclass such as ``np.matrix``).
+def _plain(value, name: str, expected: str):
+    """Return an ndarray subclass as the plain ndarray of its entries (a view, no copy); else ``value``.
 
-    Strings, booleans, numbers beyond float range and arrays of more than
-    :data:`MAX_ELEMENTS` entries (checked before any copy) are refused.
+    ``np.matrix`` (always 2-D), a memmap or any other subclass then obeys ndarray's rules
+    (shape, indexing, products), as ``np.array(value, dtype=float)`` would make it; a
+    masked array with a masked entry is refused (the entry has no value).
+    """
+    if not isinstance(value, np.ndarray) or type(value) is np.ndarray:
+        return value
+    if isinstance(value, np.ma.MaskedArray) and np.ma.getmaskarray(value).any():
+        _fail(name, f"{expected} without masked entries", value)
+    return value.view(np.ndarray)
+
+
+def _as_float(value, name: str, want: str) -> np.ndarray:
+    """Return ``value`` as a float ndarray, a new one (never a subclass such as ``np.matrix``).
+
+    Every array check goes through here. An ndarray subclass counts as the plain array
+    of its entries (:func:`_plain`). Strings, booleans, numbers beyond float range and
+    arrays of more than :data:`MAX_ELEMENTS` entries (checked before any copy) are refused.
     """
     expected = f"a numeric array of shape {want}"
+    value = _plain(value, name, expected)
     if isinstance(value, (str, bytes, dict)):
         _fail(name, expected, value)
     size = _size_of(value)

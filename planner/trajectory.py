@@ -8,8 +8,10 @@ from __future__ import annotations
 import json
 import math
 import os
+import struct
 import warnings
 import zipfile
+import zlib
 
 import numpy as np
 
@@ -301,16 +303,7 @@ class Trajectory:
             return cls._load_npz(path) if ext == ".npz" else cls._load_csv(path)
         except PlannerError as exc:
             raise InvalidInput(f"{path} is not a valid planner trajectory: {exc}") from None
-        except (
-            OSError,
-            ValueError,
-            KeyError,
-            EOFError,
-            TypeError,
-            IndexError,
-            RecursionError,
-            zipfile.BadZipFile,
-        ) as exc:
+        except _UNREADABLE as exc:
             why = " ".join(str(exc).split())[:200] or type(exc).__name__
             raise InvalidInput(f"{path} is not a planner trajectory ({ext[1:]}): {why}") from None
 
@@ -380,6 +373,31 @@ class Trajectory:
 
 
 MAX_FILE_BYTES = 500_000_000  # a trajectory file: MAX_SAMPLES samples of a few dozen columns
+#: What reading a damaged file raises, besides the toolkit's own checks: zipfile's
+#: NotImplementedError (an unknown compression method, zip version or flag) and
+#: RuntimeError (an encrypted member), the decompressors' errors (zlib, bz2 as OSError,
+#: lzma), struct.error (a cut header) and the parsers' (NumPy, JSON, CSV: ValueError ...).
+_UNREADABLE: tuple[type[BaseException], ...] = (
+    OSError,
+    ValueError,
+    KeyError,
+    EOFError,
+    TypeError,
+    IndexError,
+    OverflowError,
+    RuntimeError,
+    NotImplementedError,
+    struct.error,
+    zlib.error,
+    zipfile.BadZipFile,
+    zipfile.LargeZipFile,
+)
+try:
+    import lzma
+
+    _UNREADABLE += (lzma.LZMAError,)
+except ImportError:  # a Python built without lzma: zipfile cannot open such members either
+    pass
 MAX_NPZ_ARRAYS = 1_000  # arrays of one NPZ trajectory file (t, q, qd, qdd, x, info and extras)
 MAX_NPZ_BYTES = 8 * MAX_ELEMENTS  # bytes of all its arrays together, from their headers
 _EOCD = b"PK\x05\x06"  # the end-of-central-directory record of a zip file (22 bytes + comment)

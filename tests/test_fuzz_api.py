@@ -2,9 +2,13 @@
 
 For each row of :data:`TABLE` (an entry point and a Hypothesis strategy for its
 arguments) the fuzz draws argument sets mixing valid values with hostile ones (wrong
-shapes, NaN/inf, 1e300, 5e-324, 10**400, -0.0, bool, str, None, np.matrix, object
-arrays, huge counts, empty arrays, lists of mixed types, hostile files and paths) and
-calls the entry point with NumPy warnings turned into errors. An example passes when
+shapes, NaN/inf, extreme finite values ±1e308, 1e300, 5e-324 and -0.0, 10**400, bool,
+str, None, ndarray subclasses — np.matrix, a subclass of the fuzz's own, masked arrays
+with and without a masked entry, a memmap —, object arrays, huge counts, empty arrays,
+lists of mixed types, hostile files and paths) and calls the entry point with NumPy
+warnings turned into errors. The rows cover the robots, the closed-form IK of ARMAR and
+of the SRS arms, the numeric IK, the control, the metrics, the trajectories and the
+kinematics. An example passes when
 
 * the call raises a :class:`planner.PlannerError`, or
 * it returns a result that the row's ``check`` accepts (finite numbers of the right
@@ -90,6 +94,11 @@ BAD_SCALARS = [
     np.array(0.1),
     np.array([0.1]),
     "matrix",  # np.matrix([[0.1]]), made by _hostile_scalar
+    1e308,
+    -1e308,
+    np.float64(1e308),
+    np.ma.masked,
+    np.ma.masked_array(0.1, mask=False),
     np.float64(NAN),
     np.float32(3e38),
     np.int64(2**62),
@@ -98,6 +107,25 @@ BAD_SCALARS = [
 ]
 #: Hostile entries of an array.
 BAD_ENTRIES = [NAN, INF, -INF, 1e300, -1e300, 5e-324, 10**400, "a", None, True, 1j, [1.0], Decimal("1")]
+#: Extreme finite entries of an array (each a valid float).
+EXTREME_ENTRIES = [1e308, -1e308, 1e300, 5e-324, -5e-324, -0.0, 2.2250738585072014e-308]
+
+
+class Subclass(np.ndarray):
+    """An ndarray subclass of the fuzz's own (it adds nothing: any code must treat it as an array)."""
+
+
+_MEMMAPS = [0]
+
+
+def memmap_of(v: np.ndarray) -> np.ndarray:
+    """``v`` as a read-write np.memmap backed by a file of the fuzz's folder (v itself when empty)."""
+    if v.size == 0:
+        return v
+    _MEMMAPS[0] += 1
+    m = np.memmap(os.path.join(WORK, f"memmap{_MEMMAPS[0]}.dat"), dtype=float, mode="w+", shape=v.shape)
+    m[...] = v
+    return m
 
 
 @dataclass(frozen=True)
@@ -160,9 +188,26 @@ def hostile_arrays(draw, valid) -> object:
                 "ragged",
                 "empty",
                 "scalar",
+                "subclass",
+                "masked",
+                "memmap",
+                "extreme",
             ]
         )
     )
+    if kind == "subclass":
+        return v.view(Subclass)
+    if kind == "masked":
+        mask = np.zeros(v.shape, dtype=bool)
+        if v.size and draw(st.booleans()):
+            mask.flat[draw(st.integers(0, v.size - 1))] = True
+        return np.ma.masked_array(v, mask=mask)
+    if kind == "memmap":
+        return memmap_of(v)
+    if kind == "extreme" and v.size:
+        out = v.copy()
+        out.flat[draw(st.integers(0, v.size - 1))] = draw(st.sampled_from(EXTREME_ENTRIES))
+        return out
     if kind in ("entry", "list-entry") and v.size:
         i = draw(st.integers(0, v.size - 1))
         bad = draw(st.sampled_from(BAD_ENTRIES))
@@ -1340,7 +1385,179 @@ KINEMATICS_ROWS = [
         examples=60,
     ),
 ]
-TABLE: list[Row] = ROBOT_ROWS + CONTROL_ROWS + METRIC_ROWS + TRAJECTORY_ROWS + KINEMATICS_ROWS
+
+
+# -- inverse kinematics -------------------------------------------------------------------
+IIWA = pl.robots.iiwa14()
+IK_SOLVERS = {"armar": (ARMAR, pl.ik.ArmarIK(ARMAR)), "srs": (IIWA, pl.ik.analytic(IIWA))}
+_IK_RNG = np.random.default_rng(18)
+FAR = (1e308, -1e308, 1e300, 1e7, _checks.MAX_MAGNITUDE, 5e-324, -0.0)  # translations of a pose
+
+
+def _moved(T: np.ndarray, value: float, axis: int = 0) -> np.ndarray:
+    T = T.copy()
+    T[axis, 3] = value
+    return T
+
+
+def _ik_poses(arm, count: int = 6) -> list[np.ndarray]:
+    """FK poses of random in-limit configurations (seeded)."""
+    return [arm.fk(q) for q in _IK_RNG.uniform(arm.lower, arm.upper, size=(count, arm.n))]
+
+
+def poses(arm) -> Arg:
+    """A reachable pose; hostile: a mutated one (shape, entry, subclass, ...) or one moved far away."""
+    valid = _ik_poses(arm)
+    far = [_moved(valid[0], v, axis) for v in FAR for axis in (0, 2)]
+    return Arg(
+        st.sampled_from(valid),
+        st.one_of(st.sampled_from(valid).flatmap(hostile_arrays), st.sampled_from(far)),
+    )
+
+
+def _given_pose(c) -> np.ndarray:
+    """The pose the call was given, as a plain float array (a subclass's entries)."""
+    return np.array(np.asarray(c.args[0]), dtype=float)
+
+
+def _check_solutions(Q, c, arm) -> None:
+    """Every row is within the limits and reproduces the pose it was asked for.
+
+    To 1e-8 plus 10 times the pose's own defect max |RᵀR − I| (a float32 pose is rigid only to
+    ~1e-7; the solvers accept a defect up to 1e-6, as planner._checks.as_pose does).
+    """
+    Q = finite(Q).reshape(-1, arm.n)
+    T = _given_pose(c)
+    defect = float(np.max(np.abs(T[:3, :3].T @ T[:3, :3] - np.eye(3))))
+    for q in Q:
+        inside = np.all(q >= arm.lower - 1e-12) and np.all(q <= arm.upper + 1e-12)
+        assert inside, "a solution outside the limits"
+        assert np.max(np.abs(arm.fk(q) - T)) < 1e-8 + 10 * defect, "a solution that misses the pose"
+
+
+def _check_intervals(intervals, c) -> None:
+    for lo, hi in intervals:
+        assert math.isfinite(lo) and math.isfinite(hi) and lo <= hi, f"interval ({lo}, {hi})"
+
+
+def _check_follow(traj, c, arm) -> None:
+    check_trajectory(traj, arm)
+    assert len(traj) >= 1
+
+
+BRANCHES = Arg(st.sampled_from([0, 1, None]), st.sampled_from([2, -1, "0", 1.5, True, np.int64(3), [0]]))
+IK_ROWS: list[Row] = []
+for _kind, (_arm, _ik) in IK_SOLVERS.items():
+    _P = poses(_arm)
+    _ref = _q_of(_arm, margin=0.2)
+    _path = [_arm.fk(q) for q in np.linspace(_mid(_arm), _mid(_arm) + 0.1, 4)]
+    _path_arg = Arg(
+        st.just(np.array(_path)),
+        st.one_of(
+            hostile_arrays(np.array(_path)),
+            st.sampled_from(
+                [np.array([_moved(T, 1e308) for T in _path]), np.array(_path[:1]), np.zeros((0, 4, 4))]
+            ),
+        ),
+    )
+    _param = "theta1" if _kind == "armar" else "psi"
+    IK_ROWS += [
+        Row(
+            f"ik.{_kind}.solve",
+            call_of(_P, scalars(0.0, 0.5, -1.0, math.pi, -0.0)),
+            apply(_ik.solve),
+            lambda Q, c, a=_arm: _check_solutions(Q, c, a),
+        ),
+        Row(
+            f"ik.{_kind}.solve_batch",
+            call_of(
+                Arg(st.just(np.array(_ik_poses(_arm, 3))), hostile_arrays(np.array(_ik_poses(_arm, 3)))),
+                Arg(st.just(np.array([0.0, 0.3, -0.4])), hostile_arrays(np.array([0.0, 0.3, -0.4]))),
+            ),
+            apply(_ik.solve_batch),
+            lambda out, c: finite(np.nan_to_num(out[0], nan=0.0)) is not None,
+            examples=40,
+        ),
+        Row(f"ik.{_kind}.intervals", call_of(_P, branch=BRANCHES), apply(_ik.intervals), _check_intervals),
+        Row(
+            f"ik.{_kind}.solve_all",
+            call_of(_P, per_interval=counts(1, 3, 9, cap=1000)),
+            apply(_ik.solve_all),
+            lambda Q, c, a=_arm: _check_solutions(Q, c, a),
+            examples=40,
+        ),
+        Row(
+            f"ik.{_kind}.nearest",
+            call_of(_P, _ref, weights=arrays(st.just(np.ones(_arm.n)))),
+            apply(_ik.nearest),
+            lambda q, c, a=_arm: _check_solutions(q, c, a),
+        ),
+        Row(
+            f"ik.{_kind}.follow",
+            call_of(_path_arg, q0=arrays(st.just(_mid(_arm))), dt=scalars(0.01, 0.05)),
+            apply(_ik.follow),
+            lambda tr, c, a=_arm: _check_follow(tr, c, a),
+            examples=30,
+        ),
+        Row(f"ik.{_kind}.why_unreachable", call_of(_P), apply(_ik.why_unreachable), lambda t, c: str(t)),
+    ]
+_ARMAR_IK = IK_SOLVERS["armar"][1]
+IK_ROWS += [
+    Row(
+        "ik.armar.humanlike",
+        call_of(poses(ARMAR), margin=scalars(0.0, 0.05, 0.2)),
+        apply(_ARMAR_IK.humanlike),
+        lambda q, c: _check_solutions(q, c, ARMAR),
+    ),
+    Row(
+        "ik.armar.humanlike_posture",
+        call_of(poses(ARMAR)),
+        apply(_ARMAR_IK.humanlike_posture),
+        lambda p, c: finite(p.q_model) is not None,
+    ),
+    Row(
+        "ik.armar.elbow_height_intervals",
+        call_of(poses(ARMAR)),
+        apply(_ARMAR_IK.elbow_height_intervals),
+        _check_intervals,
+    ),
+    Row(
+        "ik.armar.solve_elbow_height",
+        call_of(poses(ARMAR), scalars(0.0, -0.2, 0.1), within_limits=flags()),
+        apply(_ARMAR_IK.solve_elbow_height),
+        lambda Q, c: finite(Q) is not None,
+    ),
+    Row(
+        "ik.srs.arm_angle",
+        call_of(_q_of(IIWA, margin=0.5)),
+        apply(IK_SOLVERS["srs"][1].arm_angle),
+        lambda out, c: finite(out[0]) is not None,
+    ),
+    *[
+        Row(
+            f"ik.solve_numeric[{_a.name}]",
+            call_of(
+                st.just(_a),
+                Arg(
+                    st.sampled_from([_a.position(_mid(_a) + 0.1), _a.fk(_mid(_a) + 0.1)]),
+                    st.one_of(
+                        hostile_arrays(_a.fk(_mid(_a) + 0.1)),
+                        hostile_arrays(_a.position(_mid(_a) + 0.1)),
+                        st.sampled_from([_moved(_a.fk(_mid(_a)), v) for v in FAR]),
+                    ),
+                ),
+                _q_of(_a, margin=0.2),
+                restarts=counts(0, 2, cap=1000),
+                closed_form=flags(),
+            ),
+            lambda c: pl.ik.solve_numeric(*c.args, **({"restarts": 2} | c.kwargs)),
+            lambda q, c: finite(q, (c.args[0].n,)) is not None,
+            examples=40,
+        )
+        for _a in (HOAP, ARMAR, IIWA)
+    ],
+]
+TABLE: list[Row] = ROBOT_ROWS + CONTROL_ROWS + METRIC_ROWS + TRAJECTORY_ROWS + KINEMATICS_ROWS + IK_ROWS
 
 
 # -- the fuzz --------------------------------------------------------------------------
@@ -1447,9 +1664,34 @@ def _show(failures: dict[str, str]) -> str:
     return "\n".join(f"{k}\n    {v}" for k, v in sorted(failures.items()))
 
 
+#: Failures of modules that another branch owns, found by the IK rows when they were added
+#: (issue 18, families 2, 3 and 6 are fixing those modules): (row prefix, file of the
+#: innermost planner frame). The numeric IK converts its target with np.asarray, not the
+#: validation layer (a list with a string: ValueError; a 400-digit integer: OverflowError),
+#: and does not bound it (1e300: overflow); the SRS solver does not bound a pose's
+#: translation (1e300: overflow in its arm-angle setup) nor check ``per_interval``.
+#: :func:`test_the_failures_left_elsewhere_are_fixed` fails once they are all gone: then
+#: remove this table.
+KNOWN_ELSEWHERE = [
+    ("ik.solve_numeric[", f"planner{os.sep}ik{os.sep}numeric.py"),
+    ("ik.srs.", f"planner{os.sep}ik{os.sep}srs{os.sep}"),
+]
+
+
+def _elsewhere(signature: str) -> bool:
+    row, _, where = signature.partition(": ")
+    return any(row.startswith(prefix) and f" at {path}" in where for prefix, path in KNOWN_ELSEWHERE)
+
+
 def test_api_fuzz_raises_only_planner_errors(fuzz_failures):
-    """Every row: no failure signature."""
-    assert fuzz_failures == {}, _show(fuzz_failures)
+    """Every row: no failure signature (beside those of :data:`KNOWN_ELSEWHERE`)."""
+    ours = {k: v for k, v in fuzz_failures.items() if not _elsewhere(k)}
+    assert ours == {}, _show(ours)
+
+
+@pytest.mark.xfail(strict=True, reason="planner/ik/srs and planner/ik/numeric.py still fail the fuzz")
+def test_the_failures_left_elsewhere_are_fixed(fuzz_failures):
+    assert not any(_elsewhere(k) for k in fuzz_failures), _show(fuzz_failures)
 
 
 def test_the_table_covers_the_entry_points():
@@ -1467,6 +1709,18 @@ def test_the_table_covers_the_entry_points():
         assert f"kinematics.{fn}" in names, fn
     for fn in ("model_from_dh", "model_from_axes"):
         assert f"robots.chains.{fn}" in names
+    for kind in ("armar", "srs"):
+        for method in (
+            "solve",
+            "solve_batch",
+            "intervals",
+            "solve_all",
+            "nearest",
+            "follow",
+            "why_unreachable",
+        ):
+            assert f"ik.{kind}.{method}" in names
+    assert {"ik.armar.humanlike", "ik.armar.humanlike_posture", "ik.solve_numeric"} <= names
 
 
 if __name__ == "__main__":

@@ -3,9 +3,11 @@
 Hypothesis draws argument sets for :func:`planner.trajopt.min_jerk` (every keyword) and
 :func:`planner.timing.retime` (path, v_max, a_max, lower, upper, dt, arm) that mix
 valid values (HOAP-2, 4 joints, a few knots: small solves) with hostile ones: wrong
-shapes, NaN/inf, 1e300, 5e-324, 10**400, -0.0, bool, str, None, np.matrix, object
-arrays, huge counts, empty arrays, paths of 1 or 1 000 000 waypoints, lists of mixed
-types. Each call runs with warnings turned into errors. An example passes when
+shapes, NaN/inf, extreme finite values (±1e308, 1e300, 5e-324, -0.0), 10**400, bool,
+str, None, ndarray subclasses (np.matrix, a subclass of the fuzz's own, masked arrays
+with and without a masked entry, a memmap), object arrays, huge counts, empty arrays,
+paths of 1 or 1 000 000 waypoints, lists of mixed types. Each call runs with warnings
+turned into errors. An example passes when
 
 * the call raises a :class:`planner.PlannerError` with a message, or
 * it returns a :class:`planner.Trajectory` that is finite, starts (and for a fixed end
@@ -32,6 +34,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import traceback
 import warnings
 from decimal import Decimal
@@ -81,6 +84,11 @@ BAD_SCALARS = [
     object(),
     np.array(1.0),
     MATRIX,
+    1e308,
+    -1e308,
+    np.float64(-1e308),
+    np.ma.masked,
+    np.ma.masked_array(1.0, mask=False),
     np.float64(NAN),
     np.float32(3e38),
     np.int64(2**62),
@@ -88,6 +96,27 @@ BAD_SCALARS = [
     Fraction(1, 2),
 ]
 BAD_ENTRIES = [NAN, INF, -INF, 1e300, -1e300, 5e-324, 10**400, "a", None, True, 1j, [1.0], Decimal("1")]
+#: Extreme finite entries (each a valid float).
+EXTREME_ENTRIES = [1e308, -1e308, 1e300, 5e-324, -5e-324, -0.0, 2.2250738585072014e-308]
+
+
+class Subclass(np.ndarray):
+    """An ndarray subclass of the fuzz's own (it adds nothing: any code must treat it as an array)."""
+
+
+WORK = tempfile.mkdtemp(prefix="planner-fuzz-trajopt-")
+_MEMMAPS = [0]
+
+
+def memmap_of(v: np.ndarray) -> np.ndarray:
+    """``v`` as a read-write np.memmap backed by a file of the fuzz's folder (v itself when empty)."""
+    if v.size == 0:
+        return v
+    _MEMMAPS[0] += 1
+    m = np.memmap(os.path.join(WORK, f"memmap{_MEMMAPS[0]}.dat"), dtype=float, mode="w+", shape=v.shape)
+    m[...] = v
+    return m
+
 
 HOAP = pl.robots.hoap2()
 LO, HI = HOAP.lower, HOAP.upper
@@ -109,8 +138,37 @@ def hostile(draw, valid):
     """``valid`` (an array) mutated: a bad entry, a wrong shape, container or dtype."""
     v = np.array(valid, dtype=float)
     kind = draw(
-        st.sampled_from(["entry", "list", "shape", "matrix", "object", "dtype", "mixed", "empty", "scalar"])
+        st.sampled_from(
+            [
+                "entry",
+                "list",
+                "shape",
+                "matrix",
+                "object",
+                "dtype",
+                "mixed",
+                "empty",
+                "scalar",
+                "subclass",
+                "masked",
+                "memmap",
+                "extreme",
+            ]
+        )
     )
+    if kind == "subclass":
+        return v.view(Subclass)
+    if kind == "masked":
+        mask = np.zeros(v.shape, dtype=bool)
+        if v.size and draw(st.booleans()):
+            mask.flat[draw(st.integers(0, v.size - 1))] = True
+        return np.ma.masked_array(v, mask=mask)
+    if kind == "memmap":
+        return memmap_of(v)
+    if kind == "extreme":
+        out = v.copy()
+        out.flat[draw(st.integers(0, v.size - 1))] = draw(st.sampled_from(EXTREME_ENTRIES))
+        return out
     if kind in ("entry", "list"):
         i = draw(st.integers(0, v.size - 1))
         out = v.astype(object)

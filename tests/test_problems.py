@@ -262,7 +262,7 @@ def test_bad_toml_and_missing_file(tmp_path):
 
 def test_unreachable_targets_name_the_key(tmp_path):
     far = write(tmp_path, BASE.replace("[0.14, 0.03, -0.03]", "[0.5, 0.0, 0.0]"))
-    with pytest.raises(pl.Unreachable, match=r"key 'target'.*out of reach of hoap2 \(distance 0.500 m"):
+    with pytest.raises(pl.Unreachable, match=r"key 'target'.*out of reach of hoap2 \(distance 0.5 m"):
         pl.problems.load(far)
     switch = write(tmp_path, BASE + "[[switch]]\nstep = 50\nposition = [0.0, 0.0, 0.4]\n")
     with pytest.raises(pl.Unreachable, match=r"key 'switch\[0\]'"):

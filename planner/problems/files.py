@@ -286,7 +286,8 @@ def _vector(table: _Table, key: str, value, n, *, scale=1.0, positive=False) -> 
         table.fail(key, want, value)
     if (n is not None and len(value) != n) or len(value) > _checks.MAX_WAYPOINTS:
         table.fail(key, want, value)
-    arr = table.check(key, lambda v, name: _checks.as_vector(v, len(v), name), value) * scale
+    bound = _checks.MAX_MAGNITUDE  # a coordinate, an angle (scale ≤ 1: degrees to radians), a rate
+    arr = table.check(key, lambda v, name: _checks.as_vector(v, len(v), name, bound=bound), value) * scale
     if positive and not np.all(arr > 0):
         table.fail(key, "numbers > 0", value)
     return arr
@@ -482,8 +483,8 @@ def _check_reach(problem_path: str, key: str, arm, target: np.ndarray, q0: np.nd
     where = f"{problem_path}: key '{key}'"
     if dist > radius:
         raise Unreachable(
-            f"{where}: target {np.round(p, 4).tolist()} m is out of reach of {arm.name} "
-            f"(distance {dist:.3f} m from the shoulder > arm length {radius:.3f} m)"
+            f"{where}: target {_checks.fmt_vector(p)} m is out of reach of {arm.name} "
+            f"(distance {_checks.fmt(dist)} m from the shoulder > arm length {radius:.3f} m)"
         )
     try:
         from planner import ik
@@ -548,7 +549,7 @@ def _check_path(problem_path: str, arm, poses: np.ndarray) -> None:
         if not feasible:
             raise Unreachable(
                 f"{problem_path}: key 'follow.waypoints': hand pose {k} of the path, at "
-                f"{np.round(T[:3, 3], 4).tolist()} m: {why} ({arm.name})",
+                f"{_checks.fmt_vector(T[:3, 3])} m: {why} ({arm.name})",
                 index=k,
             )
 

@@ -15,7 +15,18 @@ from dataclasses import replace
 
 import numpy as np
 
-from planner._checks import as_matrix, as_pose, as_vector, check_number
+from planner._checks import (
+    MAX_MAGNITUDE,
+    MAX_SAMPLES,
+    as_matrix,
+    as_pose,
+    as_vector,
+    check_count,
+    check_flag,
+    check_number,
+    fmt,
+    fmt_vector,
+)
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.armar.closed_form import (
     LIMIT_TOL,
@@ -129,10 +140,18 @@ class ArmarIK:
 
     # -- inputs ---------------------------------------------------------------------
     def _pose(self, T, name: str = "T") -> np.ndarray:
-        """Validate the pose (4, 4): a fast scalar check for well-formed input, as_pose otherwise."""
-        if isinstance(T, np.ndarray) and T.shape == (4, 4) and T.dtype == np.float64:
+        """Validate the pose (4, 4): a fast scalar check for a plain float array, as_pose otherwise.
+
+        The translation is within ±MAX_MAGNITUDE [m] (as every coordinate of the toolkit), so
+        that no square or product of the closed forms overflows.
+        """
+        if type(T) is np.ndarray and T.shape == (4, 4) and T.dtype == np.float64:
             (r0, r1, r2, last) = T.tolist()
-            if all(math.isfinite(v) for row in (r0, r1, r2, last) for v in row) and last == [0, 0, 0, 1]:
+            if (
+                all(math.isfinite(v) for row in (r0, r1, r2, last) for v in row)
+                and last == [0, 0, 0, 1]
+                and max(abs(r0[3]), abs(r1[3]), abs(r2[3])) <= MAX_MAGNITUDE
+            ):
                 a, b, c = r0[:3], r1[:3], r2[:3]
                 gram = (
                     _dot(a, a) - 1.0,
@@ -149,7 +168,7 @@ class ArmarIK:
                 )
                 if max(abs(g) for g in gram) <= _ORTHO_TOL and det > 0:
                     return T
-        return as_pose(T, name)
+        return as_pose(T, name, bound=MAX_MAGNITUDE)
 
     def _wrist(self, T: np.ndarray) -> np.ndarray:
         return wrist_center(T, self.l_h)
@@ -210,7 +229,7 @@ class ArmarIK:
         ``q[i, s]`` is branch s (0: σ = +1, 1: σ = −1) for pose i at θ1s[i]; ``ok[i, s]``
         says it exists and is within the limits; where not ok, q is NaN.
         """
-        Ts = as_matrix(Ts, (-1, 4, 4), "Ts")
+        Ts = as_matrix(Ts, (-1, 4, 4), "Ts", bound=MAX_MAGNITUDE)
         th = as_vector(theta1s, Ts.shape[0], "theta1s")
         n = Ts.shape[0]
         q = np.empty((n, 2, 7))
@@ -297,17 +316,16 @@ class ArmarIK:
         ``per_interval`` evenly spaced θ1 per interval and branch, both ends included.
         Raises :class:`Unreachable` when the pose has no solution within the limits.
         """
-        if int(per_interval) < 1:
-            raise InvalidInput(f"per_interval must be ≥ 1, got {per_interval!r}")
+        per = check_count(per_interval, "per_interval", min=1, cap=MAX_SAMPLES)
         T = self._pose(T)
         sc = self.scan(T)
         self._require(sc, T)
         if sc.family is not None:  # the stretched arm: spread over its θ3 (θ3 + θ5 fixed)
-            return self._verified(T, sc.family.spread(int(per_interval)), "solve_all")
+            return self._verified(T, sc.family.spread(per), "solve_all")
         out = []
         for s, ivs in enumerate(sc.branch_intervals):
             for lo, hi in ivs:
-                th = np.linspace(lo, hi, int(per_interval)) if hi > lo else np.array([lo])
+                th = np.linspace(lo, hi, per) if hi > lo else np.array([lo])
                 q, exists, inlim = solve_arrays(
                     self.lengths, self.lower, self.upper, self._wrist(T), T[:3, :3], th
                 )
@@ -507,9 +525,8 @@ class ArmarIK:
 
     def solve_elbow_height(self, T, z_e, *, within_limits: bool = True) -> np.ndarray:
         """Return the paper's solutions (k, 7), k ≤ 2, at elbow height z_e [m] (eqs 5–25 corrected)."""
-        if isinstance(z_e, (str, bytes)) or not np.isfinite(np.asarray(z_e, dtype=float)).all():
-            raise InvalidInput(f"z_e must be a finite height in metres, got {z_e!r}")
-        return solve_elbow_height(self, T, float(z_e), within_limits=within_limits)
+        z = check_number(z_e, "z_e [m]", min=-MAX_MAGNITUDE, max=MAX_MAGNITUDE)
+        return solve_elbow_height(self, T, z, within_limits=check_flag(within_limits, "within_limits"))
 
     # -- human-like postures and trajectories ----------------------------------------
     def humanlike_posture(self, T) -> HumanlikePosture:
@@ -536,6 +553,10 @@ class ArmarIK:
         has no solution.
         """
         T = self._pose(T)
+        if float(np.linalg.norm(self._wrist(T))) > self.l_s + self.l_u + self.l_f + 1e-9:
+            # beyond every shoulder point's reach: proved unreachable before the posture
+            # model (linear in the distance) is evaluated far outside its range
+            raise Unreachable(self.why_unreachable(T))
         q_ref = np.zeros(7)
         q_ref[:4] = self.humanlike_posture(T).q_model
         return self.nearest(T, q_ref, weights=HUMANLIKE_WEIGHTS, margin=margin)
@@ -595,8 +616,8 @@ class ArmarIK:
         if not exists.any():
             ls, lu, lf = self.lengths
             return (
-                f"hand pose out of reach: its wrist centre w = p − l_h·n = {np.round(w, 4).tolist()} m "
-                f"is at {np.linalg.norm(w):.4f} m from the base; no shoulder angle θ1 puts it within "
+                f"hand pose out of reach: its wrist centre w = p − l_h·n = {fmt_vector(w)} m "
+                f"is at {fmt(np.linalg.norm(w))} m from the base; no shoulder angle θ1 puts it within "
                 f"[|l_u − l_f|, l_u + l_f] = [{abs(lu - lf):.3f}, {lu + lf:.3f}] m of the shoulder point "
                 "with the elbow on its circle; move the target closer"
             )

@@ -1,0 +1,320 @@
+"""ndarray subclasses and extreme finite values at the validation layer and the entry points it guards.
+
+An ndarray subclass (np.matrix, a subclass of the test's own, a masked array, a memmap) counts as
+the plain array of its entries, so every check gives the answer, or the refusal, that the plain
+array gets (the truth here: the same call on ``np.array(value)``); a masked entry is refused.
+Extreme finite values (±1e308, 5e-324, -0.0) are accepted or refused with a PlannerError whose
+message prints them compactly (never ``inf`` for a finite input, never 309 digits). A problem
+file's message names the file and the key; a damaged NPZ trajectory is an InvalidInput.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+import warnings
+import zipfile
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import planner as pl
+from planner import _checks as c
+
+INF = re.compile(r"(?<![±\w])inf\b")  # inf echoed for a finite input ("±inf for none" is a rule)
+EXTREMES = [1e308, -1e308, 1.7976931348623157e308, 5e-324, -5e-324, -0.0, 2.2250738585072014e-308, 1e300]
+
+
+class Tagged(np.ndarray):
+    """A subclass of the test's own: its arithmetic returns Tagged, its ``tolist`` lies."""
+
+    def tolist(self):
+        return "not a list"
+
+
+def _matrix(v):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PendingDeprecationWarning)
+        return np.matrix(v)
+
+
+def subclasses(v: np.ndarray, tmp_path) -> dict:
+    """``v`` as each ndarray subclass (np.matrix only for at most 2 axes)."""
+    out = {"tagged": v.view(Tagged), "masked": np.ma.masked_array(v, mask=np.zeros(v.shape, dtype=bool))}
+    if v.ndim <= 2:
+        out["matrix"] = _matrix(v)
+    if v.size:
+        m = np.memmap(tmp_path / f"m{v.size}-{v.ndim}.dat", dtype=float, mode="w+", shape=v.shape)
+        m[...] = v
+        out["memmap"] = m
+    return out
+
+
+def outcome(fn, value):
+    """(result, None) or (None, (exception type, message)) of ``fn(value)``."""
+    try:
+        return fn(value), None
+    except pl.PlannerError as exc:
+        return None, (type(exc), str(exc))
+
+
+CHECKS = {
+    "as_vector": lambda v: c.as_vector(v, 3, "q"),
+    "as_matrix": lambda v: c.as_matrix(v, (-1, 3), "x", bound=c.MAX_MAGNITUDE),
+    "as_pose": lambda v: c.as_pose(v, "T", bound=c.MAX_MAGNITUDE),
+    "as_target": lambda v: c.as_target(v, "target"),
+    "as_batch": lambda v: c.as_batch(v, (3,), "Q"),
+    "as_rates": lambda v: c.as_rates(v, 3, "v_max"),
+    "as_bounds": lambda v: c.as_bounds(v, 3, "lower"),
+    "as_times": lambda v: c.as_times(np.ravel(v), "t"),
+}
+
+_entries = st.one_of(st.floats(-2.0, 2.0), st.sampled_from(EXTREMES))
+_arrays = st.one_of(
+    st.lists(_entries, min_size=3, max_size=3).map(np.array),
+    st.lists(st.lists(_entries, min_size=3, max_size=3), min_size=1, max_size=4).map(np.array),
+    st.sampled_from([np.eye(4), np.zeros((0, 3)), np.array(0.5)]),
+    st.lists(_entries, min_size=1, max_size=3).map(lambda e: _rigid(e)),
+)
+
+
+def _rigid(entries) -> np.ndarray:
+    """A rotation about z by entries[0] with a translation from the entries (extremes included)."""
+    a = entries[0] if abs(entries[0]) < 10 else 0.3
+    T = np.eye(4)
+    T[:2, :2] = [[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]
+    T[: len(entries), 3] = entries
+    return T
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(value=_arrays, check=st.sampled_from(sorted(CHECKS)))
+def test_a_subclass_gets_the_answer_of_its_plain_array(tmp_path, value, check):
+    fn = CHECKS[check]
+    with np.errstate(
+        over="raise", invalid="raise", divide="raise"
+    ):  # no overflow on the way, for any extreme value
+        truth, refusal = outcome(fn, value)
+        for kind, sub in subclasses(value, tmp_path).items():
+            if kind == "matrix" and value.ndim < 2:
+                continue  # np.matrix makes every array 2-D: a different array, not the same entries
+            got, why = outcome(fn, sub)
+            if refusal is not None:
+                assert why is not None and why[0] is refusal[0], (kind, why, refusal)
+                continue
+            assert why is None, (kind, why)
+            assert type(got) is np.ndarray and got.dtype == np.float64, (kind, type(got))
+            np.testing.assert_array_equal(got, truth)
+            assert not np.shares_memory(got, sub), kind  # a copy: later changes to the input do not leak in
+    for text in [refusal[1]] if refusal else []:
+        assert not INF.search(text) and not re.search(r"\d{20}", text), text
+
+
+@pytest.mark.parametrize("shape", [(3,), (4, 4), (2, 3)])
+def test_a_masked_entry_is_refused(shape):
+    value = np.ma.masked_array(np.ones(shape), mask=np.zeros(shape, dtype=bool))
+    value.mask.flat[1] = True
+    fn = {(3,): CHECKS["as_vector"], (4, 4): CHECKS["as_pose"], (2, 3): CHECKS["as_matrix"]}[shape]
+    with pytest.raises(pl.InvalidInput, match="without masked entries, got a MaskedArray of shape"):
+        fn(value)
+
+
+def test_show_and_fmt_are_compact():
+    assert c.show(_matrix(np.eye(2))) == "a matrix of shape (2, 2)"
+    assert c.show(np.zeros(3).view(Tagged)) == "a Tagged of shape (3,)"
+    assert c.show(np.zeros(3)) == "an array of shape (3,)"
+    assert c.fmt(1e308) == "1e+308" and c.fmt(-1e308) == "-1e+308" and c.fmt(5e-324) == "4.94066e-324"
+    assert c.fmt(0.14) == "0.14" and c.fmt(-0.0) == "-0"
+    assert c.fmt_vector([1e308, 0.14, -0.03]) == "[1e+308, 0.14, -0.03]"
+
+
+# -- the ARMAR closed form (its fast path of plain float arrays) -------------------------------
+@pytest.fixture(scope="module")
+def armar():
+    arm = pl.robots.armar7()
+    return arm, pl.ik.ArmarIK(arm)
+
+
+def test_armar_ik_treats_a_subclass_pose_as_its_plain_array(armar, tmp_path):
+    arm, ik = armar
+    rng = np.random.default_rng(18)
+    for q in rng.uniform(arm.lower, arm.upper, size=(4, 7)):
+        T = arm.fk(q)
+        truth = {
+            "intervals": ik.intervals(T),
+            "solve_all": ik.solve_all(T, per_interval=3),
+            "nearest": ik.nearest(T, q),
+            "humanlike": ik.humanlike(T),
+            "solve": ik.solve(T, q[0]),
+        }
+        for kind, sub in subclasses(T, tmp_path).items():
+            assert ik.intervals(sub) == truth["intervals"], kind
+            np.testing.assert_array_equal(ik.solve_all(sub, per_interval=3), truth["solve_all"])
+            np.testing.assert_array_equal(ik.nearest(sub, q), truth["nearest"])
+            np.testing.assert_array_equal(ik.humanlike(sub), truth["humanlike"])
+            np.testing.assert_array_equal(ik.solve(sub, q[0]), truth["solve"])
+        np.testing.assert_allclose(arm.fk(truth["nearest"]), T, atol=1e-9)  # and the truth is right
+
+
+@pytest.mark.parametrize("method", ["humanlike", "humanlike_posture", "intervals", "nearest", "solve_all"])
+@pytest.mark.parametrize("value", [1e300, 1e308, -1e308, 1e7])
+def test_armar_ik_refuses_a_translation_beyond_the_coordinate_cap(armar, method, value):
+    arm, ik = armar
+    T = arm.fk(0.5 * (arm.lower + arm.upper))
+    T[0, 3] = value
+    args = (T, np.zeros(7)) if method == "nearest" else (T,)
+    with (
+        np.errstate(over="raise", invalid="raise", divide="raise"),
+        pytest.raises(pl.InvalidInput, match=r"T \(position\): expected entries within"),
+    ):
+        getattr(ik, method)(*args)
+
+
+@pytest.mark.parametrize("value", [1e6, -1e6, 2.0, 0.5])
+def test_armar_humanlike_of_a_far_pose_is_unreachable_with_compact_numbers(armar, value):
+    """Within the cap but beyond the arm: Unreachable (proved: beyond l_s + l_u + l_f), not a bad q_ref."""
+    arm, ik = armar
+    T = arm.fk(0.5 * (arm.lower + arm.upper))
+    T[:3, 3] = value
+    with (
+        np.errstate(over="raise", invalid="raise", divide="raise"),
+        pytest.raises(pl.Unreachable, match="out of reach") as exc,
+    ):
+        ik.humanlike(T)
+    assert "q_ref" not in str(exc.value) and not re.search(r"\d{12}", str(exc.value))
+
+
+# -- problem files ------------------------------------------------------------------------------
+HOAP = """name = "h"
+[robot]
+kind = "hoap2"
+[start]
+q_deg = [10.0, 15.0, 0.0, 30.0]
+[target]
+position = [0.14, 0.03, -0.03]
+[vite]
+steps = 300
+[[controller]]
+name = "hybrid-jla"
+[limits]
+v_max = 3.0
+a_max = 20.0
+[optimizer]
+knots = 10
+"""
+#: (the text replaced, its key): every number of the file
+NUMBERS = [
+    ("q_deg = [10.0,", "start.q_deg"),
+    ("position = [0.14,", "target.position"),
+    ("steps = 300", "vite.steps"),
+    ("v_max = 3.0", "limits.v_max"),
+    ("a_max = 20.0", "limits.a_max"),
+    ("knots = 10", "optimizer.knots"),
+]
+
+
+def _with(text: str, key: str, value: float) -> str:
+    head = text.split(" = ")[0]
+    if text.endswith(","):  # the first entry of a list
+        return HOAP.replace(text, f"{head} = [{value!r},")
+    return HOAP.replace(text, f"{head} = {value!r}")
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(where=st.sampled_from(NUMBERS), value=st.sampled_from(EXTREMES + [1e6, 1e7, -1e7]))
+def test_an_extreme_number_in_a_problem_file_names_the_file_and_key_compactly(tmp_path, where, value):
+    path = tmp_path / "h.toml"
+    path.write_text(_with(*where, value))
+    try:
+        pl.problems.load(path)
+    except pl.PlannerError as exc:
+        text = str(exc)
+        assert text.startswith(f"{path}: key '"), text
+        top = where[1].split(".")[0]
+        assert f"key '{top}" in text, text
+        assert not INF.search(text) and not re.search(r"\d{20}", text), text
+
+
+@pytest.mark.parametrize(
+    ("text", "value", "key", "shown"),
+    [
+        ("position = [0.14,", 1e308, "target.position", "1e+308"),
+        ("q_deg = [10.0,", 1e308, "start.q_deg", "1e+308"),
+        ("position = [0.14,", 1e5, "target", "[100000, 0.03, -0.03]"),
+    ],
+)
+def test_the_examples_of_the_issue(tmp_path, text, value, key, shown):
+    path = tmp_path / "h.toml"
+    path.write_text(_with(text, key, value))
+    with pytest.raises(pl.PlannerError) as exc:
+        pl.problems.load(path)
+    assert str(exc.value).startswith(f"{path}: key '{key}'") and shown in str(exc.value), str(exc.value)
+
+
+def test_a_folder_is_not_a_problem(tmp_path):
+    with pytest.raises(pl.ProblemFileError, match=r"is a folder, not a problem file") as exc:
+        pl.problems.load(tmp_path)
+    assert exc.value.path == str(tmp_path)
+
+
+# -- damaged trajectory files -----------------------------------------------------------------
+def _npz(compression: int) -> bytes:
+    arm = pl.robots.hoap2()
+    t = np.linspace(0.0, 1.0, 11)
+    traj = pl.Trajectory(t, np.outer(t, arm.upper * 0.5) + arm.lower * 0.5)
+    buf = io.BytesIO()
+    arrays = {"t": traj.t, "q": traj.q, "qd": traj.qd, "qdd": traj.qdd, "info": np.array("{}")}
+    with zipfile.ZipFile(buf, "w", compression=compression) as z:
+        for name, value in arrays.items():
+            with z.open(f"{name}.npy", "w") as f:
+                np.lib.format.write_array(f, value)
+    return buf.getvalue()
+
+
+NPZ = {"stored": _npz(zipfile.ZIP_STORED), "deflated": _npz(zipfile.ZIP_DEFLATED)}
+try:
+    NPZ["lzma"] = _npz(zipfile.ZIP_LZMA)
+    NPZ["bzip2"] = _npz(zipfile.ZIP_BZIP2)
+except RuntimeError:  # a Python without those compressors
+    pass
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    kind=st.sampled_from(sorted(NPZ)),
+    edits=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), min_size=1, max_size=6),
+    method=st.sampled_from([None, 1, 6, 9, 12, 14, 97, 99]),
+    flag=st.sampled_from([None, 0x01, 0x20, 0x40]),
+    cut=st.one_of(st.none(), st.integers(1, 10**6)),
+)
+def test_a_damaged_npz_is_an_invalid_input(tmp_path, kind, edits, method, flag, cut):
+    """Bytes changed, a compression method, an encryption or patch flag set, the file cut: InvalidInput.
+
+    Or, when the damage missed every byte read, a trajectory equal to the saved one.
+    """
+    blob = bytearray(NPZ[kind])
+    for at, byte in edits:
+        blob[at % len(blob)] = byte
+    for header in (b"PK\x03\x04", b"PK\x01\x02"):  # every local and central header
+        start = 0
+        while (at := blob.find(header, start)) >= 0:
+            off = 8 if header == b"PK\x03\x04" else 10
+            if method is not None:
+                blob[at + off] = method
+            if flag is not None:
+                blob[at + off - 2] |= flag
+            start = at + 4
+    if cut is not None:
+        blob = blob[: cut % len(blob)]
+    path = tmp_path / "damaged.npz"
+    path.write_bytes(bytes(blob))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            traj = pl.Trajectory.load(path)
+        except pl.InvalidInput as exc:
+            assert str(path) in str(exc)
+            return
+    assert len(traj) == 11 and np.all(np.isfinite(traj.q))
