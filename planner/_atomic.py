@@ -72,12 +72,12 @@ def inside(root, path) -> str:
     return full
 
 
-def _try_lock(path: str, *, create: bool) -> int | None:
+def _try_lock(path: str, *, create: bool) -> tuple[int, bool] | None:
     """Open the lock file ``path`` and take its exclusive ``flock`` without waiting.
 
-    Returns the open descriptor, which holds the lock until it is closed (or its process
-    ends); None when another open file holds the lock, or (``create`` False) when there is
-    no such file. Where the file system has no locks, the descriptor is returned unlocked.
+    Returns (the open descriptor, which holds the lock until it is closed or its process
+    ends; True), or (the descriptor, False) where the file system has no locks; None when
+    another open file holds the lock, or (``create`` False) when there is no such file.
     """
     flags = os.O_RDWR | getattr(os, "O_CLOEXEC", 0) | (os.O_CREAT if create else 0)
     try:
@@ -87,7 +87,7 @@ def _try_lock(path: str, *, create: bool) -> int | None:
             raise
         return None
     if fcntl is None:
-        return fd
+        return fd, False
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -97,7 +97,8 @@ def _try_lock(path: str, *, create: bool) -> int | None:
         if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOTSUP, errno.EINVAL):
             os.close(fd)
             raise
-    return fd
+        return fd, False
+    return fd, True
 
 
 def _owner_pid(path: str) -> int | None:
@@ -127,9 +128,10 @@ class FolderLock:
     def acquire(cls, path) -> FolderLock | None:
         """Take the lock ``path`` (the file created if missing) and write this process's pid into it."""
         path = os.fspath(path)
-        fd = _try_lock(path, create=True)
-        if fd is None:
+        got = _try_lock(path, create=True)
+        if got is None:
             return None
+        fd = got[0]  # unlocked where the file system has no locks: then nothing is protected
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
         return cls(path, fd)
@@ -159,7 +161,8 @@ def remove_stale_stages(folder) -> list[str]:
     was being created) is stale when its lock file ``.planner-owner`` exists and its lock
     can be taken: the owner is gone (a live owner holds it). It is removed while that lock
     is held, so two cleaners never race. A staging folder without a lock file (one written
-    by an older version of the toolkit) is left alone: nothing proves it stale.
+    by an older version of the toolkit), or on a file system without locks, is left alone:
+    nothing proves it stale.
     """
     folder = os.fspath(folder)
     removed: list[str] = []
@@ -174,10 +177,14 @@ def remove_stale_stages(folder) -> list[str]:
         if os.path.islink(stage) or not os.path.isdir(stage):
             continue
         try:
-            fd = _try_lock(os.path.join(stage, _OWNER), create=False)
+            got = _try_lock(os.path.join(stage, _OWNER), create=False)
         except OSError:
             continue
-        if fd is None:
+        if got is None:
+            continue
+        fd, locked = got
+        if not locked:  # no locks on this file system: nothing proves the owner gone
+            os.close(fd)
             continue
         try:
             shutil.rmtree(stage, ignore_errors=True)
@@ -195,14 +202,18 @@ def _new_stage(folder: str) -> tuple[str, int]:
     locked from the moment it has that name. Returns (its path, the lock's descriptor).
     """
     new = tempfile.mkdtemp(prefix=_NEW_PREFIX, dir=folder)
+    fd = None
     try:
-        fd = _try_lock(os.path.join(new, _OWNER), create=True)
-        if fd is None:  # cannot happen: nobody else knows this folder yet
+        got = _try_lock(os.path.join(new, _OWNER), create=True)
+        if got is None:  # cannot happen: nobody else knows this folder yet
             raise OSError(errno.EAGAIN, "cannot lock a new staging folder", new)
+        fd = got[0]
         os.write(fd, f"{os.getpid()}\n".encode())
         stage = os.path.join(folder, STAGE_PREFIX + os.path.basename(new)[len(_NEW_PREFIX) :])
         os.rename(new, stage)
     except BaseException:
+        if fd is not None:
+            os.close(fd)
         shutil.rmtree(new, ignore_errors=True)
         raise
     return stage, fd

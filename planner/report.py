@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-__all__ = ["COLUMNS", "records", "markdown", "csv_text", "json_report", "json_text"]
+__all__ = ["COLUMNS", "records", "table", "markdown", "csv_text", "json_report", "json_text"]
 
 # (key, header, unit/format)
 COLUMNS = [
@@ -97,6 +97,22 @@ def _ranking(res) -> list[str]:
     return ["smoothest first:", *out, ""] if out else []
 
 
+def table(recs) -> list[str]:
+    """Return the Markdown table of one problem's rows: header, rule, one line per row.
+
+    ``recs``: dicts with ``controller`` and the :data:`COLUMNS` keys (:func:`records` of one
+    problem, or the rows of :func:`json_report` with their names put back).
+    """
+    lines = [
+        "| controller | " + " | ".join(h for _, h, _ in COLUMNS) + " |",
+        "|---|" + "---:|" * len(COLUMNS),
+    ]
+    for rec in recs:
+        cells = [_cell(rec.get(k), f) for k, _, f in COLUMNS]
+        lines.append(f"| {rec['controller']} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def markdown(results, *, legend: bool = True) -> str:
     """Render a Markdown table per problem.
 
@@ -108,11 +124,7 @@ def markdown(results, *, legend: bool = True) -> str:
         p = res.problem
         parts.append(f"### {p.name}: {p.description}".rstrip(": "))
         parts.append("")
-        parts.append("| controller | " + " | ".join(h for _, h, _ in COLUMNS) + " |")
-        parts.append("|---|" + "---:|" * len(COLUMNS))
-        for rec in records([res]):
-            cells = [_cell(rec.get(k), f) for k, _, f in COLUMNS]
-            parts.append(f"| {rec['controller']} | " + " | ".join(cells) + " |")
+        parts += table(records([res]))
         parts.append("")
         parts += _ranking(res)
         if res.failures:

@@ -234,3 +234,26 @@ def test_full_disk_one_line_exit_1_old_set_intact(tmp_path, small_disk, capsys):
     assert sorted(os.listdir(out)) == ["plots", "report.md"]
     assert (out / "report.md").read_text() == "old report\n"
     assert os.listdir(out / "plots") == ["old.png"]
+
+
+def test_without_file_locks_no_staging_folder_is_called_stale(tmp_path, monkeypatch):
+    """A file system without ``flock`` (ENOLCK): the commands still run, and nothing is removed.
+
+    Nothing there proves a staging folder's owner gone.
+    """
+    import errno
+
+    out = tmp_path / "out"
+    other = _atomic.OutputSet(out)  # locked for real: a live run's staging
+    monkeypatch.setattr(
+        _atomic.fcntl, "flock", lambda fd, op: (_ for _ in ()).throw(OSError(errno.ENOLCK, "no locks"))
+    )
+    mine = _atomic.OutputSet(out)
+    assert _atomic.remove_stale_stages(out) == []
+    assert os.path.isdir(other.stage) and os.path.isdir(mine.stage)
+    lock = _atomic.FolderLock.acquire(out / "x.lock")
+    assert lock is not None and _atomic.FolderLock.owner(out / "x.lock") == os.getpid()
+    lock.release()
+    mine.abort()
+    other.abort()
+    assert sorted(os.listdir(out)) == ["x.lock"]
