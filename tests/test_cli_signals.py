@@ -92,7 +92,7 @@ def final_line(stderr: str) -> str:
     return stderr.split("\r")[-1].strip()
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
 def test_a_signal_during_ipopt_is_an_interrupt_and_keeps_the_old_set(tmp_path, sig):
     """400 knots: the baseline's IPOPT solve lasts seconds; the signal 0.5 s into it.
 
@@ -113,7 +113,7 @@ def test_a_signal_during_ipopt_is_an_interrupt_and_keeps_the_old_set(tmp_path, s
     assert (out / "small" / "old.csv").read_text() == "previous run\n"
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=lambda s: s.name)
 def test_a_signal_during_plotting_keeps_the_old_set_and_leaves_no_staging(tmp_path, sig):
     """``compare`` stopped while it writes its PNGs: the half-written set and its staging folder go."""
     out = tmp_path / "out"

@@ -290,7 +290,7 @@ def _temporary(out) -> list[str]:
     return [f for d in folders if d.is_dir() for f in os.listdir(d) if f.startswith(".tmp-")]
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=lambda s: s.name)
 def test_an_interrupted_sweep_resumes_to_the_same_table(reference, tmp_path, sig):
     """Stopped after two chunks of three rows, then run again: only the missing cases are computed.
 
@@ -327,7 +327,9 @@ def test_an_interrupted_sweep_resumes_to_the_same_table(reference, tmp_path, sig
     assert not (out / "chunks").exists()  # every chunk is in the table now
 
 
-@pytest.mark.parametrize(("sig", "group"), [(signal.SIGHUP, False), (signal.SIGTERM, True)])
+@pytest.mark.parametrize(
+    ("sig", "group"), [(signal.SIGHUP, False), (signal.SIGTERM, True)], ids=["SIGHUP", "SIGTERM-to-the-group"]
+)
 def test_hangup_and_group_sigterm_leave_no_process_and_no_temporary_file(tiny, tmp_path, sig, group):
     """SIGHUP (the terminal closed), and SIGTERM to the whole group (systemd, ``kill -- -PGID``).
 
