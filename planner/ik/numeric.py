@@ -219,6 +219,29 @@ def _search(search, arm, q0, rng, *, tol: float, patience: int, restarts: int):
     return q, best_err, over
 
 
+def _compiled_search(search, start, q0, tol: float, max_iter: int, restarts: int, seed, nearest: bool):
+    """Run the two rounds of :func:`_search` and the nearest phase compiled: (q, ‖e(q)‖, over).
+
+    The same starts as :func:`_search` (q0 clipped, then the seed's restarts from
+    :func:`planner.ik.numeric_lm.restart_blocks`), each round one or two calls into C.
+    """
+    chain = search.chain
+    q, err, over_q = start, np.inf, None
+    for patience in (max_iter, _SLOW_ROUND * max_iter):
+        blocks = numeric_lm.restart_blocks(chain, seed, restarts)
+        q, err, over_q = search.starts(
+            start,
+            blocks,
+            tol=tol,
+            patience=patience,
+            q_ref=q0 if nearest else None,
+            nearest_iter=_NEAREST_ITER,
+        )
+        if err <= tol:
+            break
+    return q, err, "" if over_q is None else _violations(chain.arm, over_q)
+
+
 def _is_rigid(v: list) -> bool:
     """Return whether the 16 entries v form a rigid transform.
 
@@ -361,15 +384,24 @@ def solve_numeric(
         return rngs[0]
 
     start = np.clip(q0, arm.lower, arm.upper)
-    q, err, over = _search(search, arm, start, rng, tol=tol, patience=int(max_iter), restarts=int(restarts))
-    if err > tol:  # slow but steady convergence (near a singularity): the same starts, more patience
-        rngs.clear()
-        patience = _SLOW_ROUND * int(max_iter)
-        q, err, over = _search(search, arm, start, rng, tol=tol, patience=patience, restarts=int(restarts))
-    if err <= tol:
-        if nearest:
-            q = search.nearest(q, q0, tol=tol, max_iter=_NEAREST_ITER)
-        return _verified(prob, q, tol)
+    if lib is not None:  # both rounds and the nearest phase in C
+        q, err, over = _compiled_search(search, start, q0, tol, int(max_iter), int(restarts), seed, nearest)
+        if err <= tol:
+            return _verified(prob, q, tol)
+    else:
+        q, err, over = _search(
+            search, arm, start, rng, tol=tol, patience=int(max_iter), restarts=int(restarts)
+        )
+        if err > tol:  # slow but steady convergence (near a singularity): the same starts, more patience
+            rngs.clear()
+            patience = _SLOW_ROUND * int(max_iter)
+            q, err, over = _search(
+                search, arm, start, rng, tol=tol, patience=patience, restarts=int(restarts)
+            )
+        if err <= tol:
+            if nearest:
+                q = search.nearest(q, q0, tol=tol, max_iter=_NEAREST_ITER)
+            return _verified(prob, q, tol)
     if _certified_unreachable(prob):
         outside = (
             f"; without limits it is reached with {over}: the target is reachable only outside "

@@ -26,6 +26,7 @@
 #define RESTORE_STEPS 8
 #define NEAREST_RADIUS 0.5
 #define STEP_TINY 1e-13
+#define RESOLUTION 2.2e-8
 
 /* T (16) and J (6 × n, row-major: linear rows then angular, base-aligned) at q. */
 static void fk_jac(const double *ch, const double *q, double *T, double *J)
@@ -147,47 +148,51 @@ static double error_jacobian(const double *ch, const double *target, int pose, c
 }
 
 /* x (k) = argmin ‖A x − b‖² + λ‖x‖² for A (m × k, row-major with row stride lda, the columns
- * cols[0..k)), by Householder QR of the augmented system [A; √λ I] x = [b; 0]. */
+ * cols[0..k)), by Householder QR of the augmented system [A; √λ I] x = [b; 0]. Below its
+ * diagonal, column c of the partly reduced system is nonzero only in rows c … m + c (the rows
+ * of A and the √λ rows of columns 0 … c, which the earlier reflections filled): each
+ * reflection works on those rows only. */
 static void damped_lstsq(int m, int lda, const double *A, const int *cols, int k, const double *b, double lam,
                          double *x)
 {
     int rows = m + k;
-    double Q[(MAXM + MAXN) * MAXN], y[MAXM + MAXN], sl = sqrt(lam);
+    double Q[(MAXM + MAXN) * MAXN], y[MAXM + MAXN], v[MAXM + MAXN], sl = sqrt(lam);
     for (int r = 0; r < rows; r++)
         for (int c = 0; c < k; c++)
             Q[r * k + c] = r < m ? A[r * lda + cols[c]] : (r - m == c ? sl : 0.0);
     for (int r = 0; r < rows; r++)
         y[r] = r < m ? b[r] : 0.0;
     for (int c = 0; c < k; c++) {
+        int end = m + c + 1; /* rows c … end − 1 */
         double norm = 0.0;
-        for (int r = c; r < rows; r++)
+        for (int r = c; r < end; r++)
             norm += Q[r * k + c] * Q[r * k + c];
         norm = sqrt(norm);
         if (norm == 0.0)
             continue;
         double alpha = Q[c * k + c] > 0.0 ? -norm : norm;
-        double v[MAXM + MAXN];
-        for (int r = c; r < rows; r++)
+        for (int r = c; r < end; r++)
             v[r] = Q[r * k + c];
         v[c] -= alpha;
         double vv = 0.0;
-        for (int r = c; r < rows; r++)
+        for (int r = c; r < end; r++)
             vv += v[r] * v[r];
         if (vv == 0.0)
             continue;
+        double scale = 2.0 / vv;
         for (int cc = c; cc < k; cc++) {
             double dot = 0.0;
-            for (int r = c; r < rows; r++)
+            for (int r = c; r < end; r++)
                 dot += v[r] * Q[r * k + cc];
-            dot *= 2.0 / vv;
-            for (int r = c; r < rows; r++)
+            dot *= scale;
+            for (int r = c; r < end; r++)
                 Q[r * k + cc] -= dot * v[r];
         }
         double dot = 0.0;
-        for (int r = c; r < rows; r++)
+        for (int r = c; r < end; r++)
             dot += v[r] * y[r];
-        dot *= 2.0 / vv;
-        for (int r = c; r < rows; r++)
+        dot *= scale;
+        for (int r = c; r < end; r++)
             y[r] -= dot * v[r];
     }
     for (int c = k - 1; c >= 0; c--) {
@@ -198,16 +203,24 @@ static void damped_lstsq(int m, int lda, const double *A, const int *cols, int k
     }
 }
 
-/* numeric_lm.box_lm_step: dq (n) = argmin ½‖J dq − e‖² + ½λ‖dq‖² s.t. lb ≤ dq ≤ ub. */
+/* numeric_lm.box_lm_step: dq (n) = argmin ½‖J dq − e‖² + ½λ‖dq‖² s.t. lb ≤ dq ≤ ub. The primal
+ * active set starts from the unconstrained minimizer clipped into the box, the clipped
+ * variables held at their bounds (a feasible point: usually the final active set). */
 void nlm_box_step(int m, int n, const double *J, const double *e, double lam, const double *lb,
                   const double *ub, double *dq)
 {
-    int held[MAXN], cols[MAXN];
+    int held[MAXN], cols[MAXN] = {0}, clipped = 0;
     double target[MAXN], r[MAXM], x[MAXN];
+    for (int i = 0; i < n; i++)
+        cols[i] = i;
+    damped_lstsq(m, n, J, cols, n, e, lam, x);
     for (int i = 0; i < n; i++) {
-        dq[i] = 0.0;
-        held[i] = 0;
+        held[i] = x[i] > ub[i] || x[i] < lb[i];
+        dq[i] = x[i] > ub[i] ? ub[i] : (x[i] < lb[i] ? lb[i] : x[i]);
+        clipped += held[i];
     }
+    if (!clipped)
+        return;
     for (int round = 0; round < 4 * n + 4; round++) {
         int k = 0;
         for (int i = 0; i < n; i++)
@@ -334,13 +347,13 @@ double nlm_reach(const double *ch, const double *lower, const double *upper, con
     return err;
 }
 
-/* numeric_lm._restore: Gauss–Newton box steps from q (in/out) back onto e = 0. */
+/* numeric_lm._restore: Gauss–Newton box steps from q (in/out) back onto e = 0; e (m) and J (m × n)
+ * receive the error and Jacobian at the returned q. Returns ‖e(q)‖. */
 static double restore(const double *ch, const double *lower, const double *upper, const double *target,
-                      int pose, double *q, double *evals)
+                      int pose, double *q, double *e, double *J, double *evals)
 {
     int n = (int)ch[0], m = pose ? 6 : 3;
-    double e[MAXM], J[MAXM * MAXN], e_new[MAXM], J_new[MAXM * MAXN], q_new[MAXN], lb[MAXN], ub[MAXN],
-        dq[MAXN];
+    double e_new[MAXM], J_new[MAXM * MAXN], q_new[MAXN], lb[MAXN], ub[MAXN], dq[MAXN];
     double err = error_jacobian(ch, target, pose, q, e, J);
     evals[0] += 1;
     for (int s = 0; s < RESTORE_STEPS; s++) {
@@ -374,51 +387,64 @@ static double distance(int n, const double *a, const double *b)
     return sqrt(s);
 }
 
+/* numeric_lm._nearest_step: dq (n) with dq_F = argmin ½‖dq_F + d_F‖² s.t. J_F dq_F = e − J_H dq_H, the
+ * joints H that would leave their box [lower − q, upper − q] held at its end. */
+static void nearest_step(int m, int n, const double *J, const double *e, const double *q, const double *q_ref,
+                         const double *lower, const double *upper, double *dq)
+{
+    double d[MAXN], b[MAXM], x[MAXN];
+    int cols[MAXN], held[MAXN];
+    for (int i = 0; i < n; i++) {
+        d[i] = q[i] - q_ref[i];
+        dq[i] = 0.0;
+        held[i] = 0;
+    }
+    for (int round = 0; round < n; round++) {
+        int k = 0, leaving = 0;
+        for (int i = 0; i < n; i++)
+            if (!held[i])
+                cols[k++] = i;
+        if (k) {
+            for (int a = 0; a < m; a++) {
+                b[a] = e[a];
+                for (int i = 0; i < n; i++)
+                    b[a] += J[a * n + i] * (held[i] ? -dq[i] : d[i]);
+            }
+            damped_lstsq(m, n, J, cols, k, b, DAMPING_FLOOR, x);
+            for (int c = 0; c < k; c++)
+                dq[cols[c]] = -d[cols[c]] + x[c];
+        }
+        for (int i = 0; i < n; i++) {
+            double lo = lower[i] - q[i], hi = upper[i] - q[i];
+            if (!held[i] && (dq[i] < lo || dq[i] > hi)) {
+                dq[i] = dq[i] < lo ? lo : hi;
+                held[i] = 1;
+                leaving = 1;
+            }
+        }
+        if (!leaving)
+            break;
+    }
+}
+
 /* numeric_lm.nearest: descent from the solution q (in/out) toward q_ref. */
 void nlm_nearest(const double *ch, const double *lower, const double *upper, const double *target, int pose,
                  double *q, const double *q_ref, double tol, int max_iter, double *evals)
 {
     int n = (int)ch[0], m = pose ? 6 : 3;
-    double q_r[MAXN], e[MAXM], J[MAXM * MAXN], d[MAXN], dq[MAXN], b[MAXM], x[MAXN], q_new[MAXN];
-    int cols[MAXN], held[MAXN];
+    double q_r[MAXN], e[MAXM], J[MAXM * MAXN], e_r[MAXM], J_r[MAXM * MAXN], dq[MAXN], q_new[MAXN];
     memcpy(q_r, q, n * sizeof(double));
-    if (restore(ch, lower, upper, target, pose, q_r, evals) <= tol)
+    if (restore(ch, lower, upper, target, pose, q_r, e_r, J_r, evals) <= tol) {
         memcpy(q, q_r, n * sizeof(double));
-    double radius = NEAREST_RADIUS, dist = distance(n, q, q_ref);
-    for (int it = 0; it < max_iter; it++) {
+        memcpy(e, e_r, m * sizeof(double));
+        memcpy(J, J_r, m * n * sizeof(double));
+    } else {
         error_jacobian(ch, target, pose, q, e, J);
         evals[0] += 1;
-        for (int i = 0; i < n; i++) {
-            d[i] = q[i] - q_ref[i];
-            dq[i] = 0.0;
-            held[i] = 0;
-        }
-        for (int round = 0; round < n; round++) { /* numeric_lm._nearest_step */
-            int k = 0, leaving = 0;
-            for (int i = 0; i < n; i++)
-                if (!held[i])
-                    cols[k++] = i;
-            if (k) {
-                for (int a = 0; a < m; a++) {
-                    b[a] = e[a];
-                    for (int i = 0; i < n; i++)
-                        b[a] += J[a * n + i] * (held[i] ? -dq[i] : d[i]);
-                }
-                damped_lstsq(m, n, J, cols, k, b, DAMPING_FLOOR, x);
-                for (int c = 0; c < k; c++)
-                    dq[cols[c]] = -d[cols[c]] + x[c];
-            }
-            for (int i = 0; i < n; i++) {
-                double lo = lower[i] - q[i], hi = upper[i] - q[i];
-                if (!held[i] && (dq[i] < lo || dq[i] > hi)) {
-                    dq[i] = dq[i] < lo ? lo : hi;
-                    held[i] = 1;
-                    leaving = 1;
-                }
-            }
-            if (!leaving)
-                break;
-        }
+    }
+    double radius = NEAREST_RADIUS, dist = distance(n, q, q_ref);
+    for (int it = 0; it < max_iter; it++) {
+        nearest_step(m, n, J, e, q, q_ref, lower, upper, dq);
         double step = 0.0;
         for (int i = 0; i < n; i++)
             step = fmax(step, fabs(dq[i]));
@@ -426,18 +452,108 @@ void nlm_nearest(const double *ch, const double *lower, const double *upper, con
             break;
         for (int i = 0; i < n; i++)
             q_new[i] = q[i] + (dq[i] < -radius ? -radius : (dq[i] > radius ? radius : dq[i]));
-        double err_new = restore(ch, lower, upper, target, pose, q_new, evals);
+        double err_new = restore(ch, lower, upper, target, pose, q_new, e_r, J_r, evals);
         double dist_new = distance(n, q_new, q_ref);
         if (err_new <= tol && dist_new < dist) {
             memcpy(q, q_new, n * sizeof(double));
+            memcpy(e, e_r, m * sizeof(double));
+            memcpy(J, J_r, m * n * sizeof(double));
             dist = dist_new;
             radius = fmin(2.0 * radius, 1.0);
         } else {
+            if (step < RESOLUTION * dist) /* below what the distance can resolve: q is the KKT point */
+                break;
             radius = 0.25 * fmin(radius, step);
             if (radius < 1e-12)
                 break;
         }
     }
+}
+
+/* The shift of q_i by a multiple of 2π into [lower_i, upper_i] where one exists, else to the
+ * representative nearest to the range (numeric._wrap_into_limits), for the revolute joints. */
+static void wrap_into_limits(const double *ch, const double *lower, const double *upper, double *q)
+{
+    int n = (int)ch[0];
+    const double *rev = ch + 1 + 19 * n;
+    const double turn = 6.283185307179586; /* 2π, as numpy.pi * 2 */
+    for (int i = 0; i < n; i++) {
+        if (rev[i] == 0.0)
+            continue;
+        double r = fmod(q[i] - lower[i], turn);
+        double x = lower[i] + (r < 0.0 ? r + turn : r);
+        if (!(x <= upper[i] || x - upper[i] <= lower[i] - (x - turn)))
+            x -= turn;
+        q[i] = x;
+    }
+}
+
+static int within(int n, const double *q, const double *lower, const double *upper)
+{
+    for (int i = 0; i < n; i++)
+        if (!(q[i] >= lower[i] && q[i] <= upper[i]))
+            return 0;
+    return 1;
+}
+
+/* One start of numeric._search from s (n): the bounded reach (unless wraps: every solution wraps into
+ * the limits), then, when it fails, the reach without limits, its solution wrapped into the limits and,
+ * when within them, polished by a bounded reach (with wraps, the bounded reach from s comes last).
+ * q (n) receives the configuration found; over (n) the first solution without limits that does not
+ * wrap into them (state[2] set to 1 then). Returns ‖e(q)‖. */
+static double one_start(const double *ch, const double *lower, const double *upper, const double *free_lower,
+                        const double *free_upper, const double *target, int pose, const double *s, double tol,
+                        int patience, int wraps, double *q, double *over, double *state)
+{
+    int n = (int)ch[0];
+    double err = INFINITY, q_free[MAXN];
+    memcpy(q, s, n * sizeof(double));
+    if (!wraps)
+        err = nlm_reach(ch, lower, upper, target, pose, q, tol, patience, state);
+    if (err > tol) {
+        memcpy(q_free, s, n * sizeof(double));
+        if (nlm_reach(ch, free_lower, free_upper, target, pose, q_free, tol, patience, state) <= tol) {
+            wrap_into_limits(ch, lower, upper, q_free);
+            if (within(n, q_free, lower, upper)) {
+                memcpy(q, q_free, n * sizeof(double));
+                err = nlm_reach(ch, lower, upper, target, pose, q, tol, patience, state);
+            } else if (state[2] == 0.0) {
+                memcpy(over, q_free, n * sizeof(double));
+                state[2] = 1.0;
+            }
+        }
+        if (err > tol && wraps) {
+            memcpy(q, s, n * sizeof(double));
+            err = nlm_reach(ch, lower, upper, target, pose, q, tol, patience, state);
+        }
+    }
+    return err;
+}
+
+/* numeric._search over the start `first` (n; may be NULL) and then the count rows of `starts`
+ * (count × n), stopping at the first that reaches the target (‖e‖ ≤ tol); that solution, in q (n),
+ * then descends toward q_ref (nlm_nearest) when nearest_iter > 0. Returns the index of that start
+ * (−1 for first, 0 … count − 1 for the rows), or −2 when none succeeds (q then holds the last
+ * configuration tried). state (3, in/out): [0] counts the FK/Jacobian evaluations, [1] keeps the
+ * smallest error seen, [2] is set to 1 when over (n) holds a solution without limits that did not
+ * wrap into them (the first one). */
+int nlm_search(const double *ch, const double *lower, const double *upper, const double *free_lower,
+               const double *free_upper, const double *target, int pose, const double *first,
+               const double *starts, int count, double tol, int patience, int wraps, const double *q_ref,
+               int nearest_iter, double *q, double *over, double *state)
+{
+    int n = (int)ch[0], found = -2;
+    for (int a = first ? -1 : 0; a < count && found == -2; a++) {
+        const double *s = a < 0 ? first : starts + (size_t)a * n;
+        double err =
+            one_start(ch, lower, upper, free_lower, free_upper, target, pose, s, tol, patience, wraps, q, over, state);
+        state[1] = fmin(state[1], err);
+        if (err <= tol)
+            found = a;
+    }
+    if (found != -2 && nearest_iter > 0)
+        nlm_nearest(ch, lower, upper, target, pose, q, q_ref, tol, nearest_iter, state);
+    return found;
 }
 
 /* Error e (m) and Jacobian (m × n) at q, for the tests. */

@@ -45,7 +45,7 @@ import pinocchio as pin
 
 from planner._native import compile_enabled, load_library
 
-__all__ = ["Chain", "Search", "box_lm_step", "chain_of", "compiled", "nearest", "reach"]
+__all__ = ["Chain", "Search", "box_lm_step", "chain_of", "compiled", "nearest", "reach", "restart_blocks"]
 
 MAX_STEP = 0.5  # Δ [rad or m]: largest change of one joint in one reach step
 DAMPING_FLOOR = 1e-12  # λ̄ [m², rad²]: keeps the step defined at a singular solution
@@ -55,6 +55,7 @@ TIGHT = 1e-14  # restoration target inside the nearest phase
 RESTORE_STEPS = 8  # Gauss–Newton steps of one restoration
 NEAREST_RADIUS = 0.5  # first trust radius of the nearest phase [rad or m]
 STEP_TINY = 1e-13  # a nearest step this small is the KKT point
+RESOLUTION = 2.2e-8  # √(2ε): a rejected nearest step below RESOLUTION · ‖q − q_ref‖ ends the descent
 MAX_JOINTS_COMPILED = 32  # the C code's fixed array size (MAXN)
 
 _SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "numeric_lm.c")
@@ -90,6 +91,7 @@ class Chain:
         self.ptr = {name: getattr(self, name).ctypes.data for name in names}
         # (centre, radius) of the hand's reach, set by solve_numeric
         self.reach_bound: tuple[np.ndarray, float] | None = None
+        self.restarts: dict[tuple[int, int], np.ndarray] = {}  # first restart blocks (restart_blocks)
 
     def error_jacobian(self, q: np.ndarray, p_target, R_target) -> tuple[np.ndarray, np.ndarray]:
         """E (m,) and J (m, n) at q (m = 6 for a pose target, else 3), through Pinocchio."""
@@ -103,6 +105,42 @@ class Chain:
 
 
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+RESTART_BLOCK = 256  # restart points drawn per block (the first block of a seed is cached)
+_RESTART_TABLES = 16  # seeds whose first block a chain keeps
+
+
+def restart_blocks(chain: Chain, seed: int, restarts: int):
+    """Yield the ``restarts`` random in-limit starts of ``seed`` as (k, n) arrays, k ≤ RESTART_BLOCK.
+
+    The rows are ``numpy.random.default_rng(seed).uniform(lower, upper)`` drawn ``restarts``
+    times, in order (one draw of shape (k, n) gives the same numbers as k draws of shape
+    (n,)). The first block of each of the last ``_RESTART_TABLES`` (seed, count) pairs is
+    kept on the chain: drawing it costs more than a successful search.
+    """
+    if restarts <= 0:
+        return
+    first = min(restarts, RESTART_BLOCK)
+    key = (int(seed), first) if isinstance(seed, (int, np.integer)) else None  # other seeds: not kept
+    table = chain.restarts.get(key) if key is not None else None
+    rng = None
+    if table is None:
+        rng = np.random.default_rng(seed)
+        table = rng.uniform(chain.lower, chain.upper, (first, chain.n))
+        table.flags.writeable = False
+        if key is not None:
+            if len(chain.restarts) >= _RESTART_TABLES:
+                chain.restarts.pop(next(iter(chain.restarts)))
+            chain.restarts[key] = table
+    yield table
+    left = restarts - first
+    if left > 0:
+        if rng is None:
+            rng = np.random.default_rng(seed)
+            rng.uniform(chain.lower, chain.upper, (first, chain.n))  # the cached block's draws
+        while left > 0:
+            k = min(left, RESTART_BLOCK)
+            yield rng.uniform(chain.lower, chain.upper, (k, chain.n))
+            left -= k
 
 
 def chain_of(arm) -> Chain:
@@ -123,16 +161,21 @@ def _damped_lstsq(JF: np.ndarray, r: np.ndarray, lam: float) -> np.ndarray:
 def box_lm_step(J: np.ndarray, e: np.ndarray, lam: float, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
     """δ = argmin ½‖J δ − e‖² + ½ λ ‖δ‖² s.t. lb ≤ δ ≤ ub (lb ≤ 0 ≤ ub, λ > 0).
 
-    Primal active set from the feasible δ = 0: the free variables F move toward the
-    minimizer with the others held at their bounds, as far as the box lets them (the
-    blocking variable joins the held set); at a sub-problem minimizer, a held variable
-    whose gradient g = Jᵀ(J δ − e) + λ δ points into the box (g < 0 at its lower bound,
-    > 0 at its upper) is released, the most violating first. Finite (strictly convex
-    objective); the result satisfies the KKT conditions of the box problem.
+    Primal active set from the unconstrained minimizer clipped into the box (a feasible
+    point; the clipped variables, held at their bounds, are usually the final active set):
+    the free variables F move toward the minimizer with the others held at their bounds, as
+    far as the box lets them (the blocking variable joins the held set); at a sub-problem
+    minimizer, a held variable whose gradient g = Jᵀ(J δ − e) + λ δ points into the box
+    (g < 0 at its lower bound, > 0 at its upper) is released, the most violating first.
+    Finite (strictly convex objective); the result satisfies the KKT conditions of the box
+    problem.
     """
     n = J.shape[1]
-    dq = np.zeros(n)
-    held = np.zeros(n, dtype=bool)
+    x = _damped_lstsq(J, e, lam)
+    held = (x > ub) | (x < lb)
+    dq = np.clip(x, lb, ub)
+    if not held.any():
+        return dq
     for _ in range(4 * n + 4):
         free = ~held
         r = e - J[:, held] @ dq[held]
@@ -198,8 +241,11 @@ def reach(chain: Chain, q, p_t, R_t, lower, upper, *, tol: float, patience: int)
     return q, err
 
 
-def _restore(chain: Chain, q, p_t, R_t, lower, upper) -> tuple[np.ndarray, float]:
-    """Gauss–Newton (λ = λ̄) box steps from q back onto e = 0, while ‖e‖ decreases."""
+def _restore(chain: Chain, q, p_t, R_t, lower, upper) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+    """Gauss–Newton (λ = λ̄) box steps from q back onto e = 0, while ‖e‖ decreases.
+
+    Returns (q, ‖e(q)‖, e(q), J(q)).
+    """
     e, J = chain.error_jacobian(q, p_t, R_t)
     err = float(np.linalg.norm(e))
     for _ in range(RESTORE_STEPS):
@@ -212,7 +258,7 @@ def _restore(chain: Chain, q, p_t, R_t, lower, upper) -> tuple[np.ndarray, float
         if not err_new < err:
             break
         q, e, J, err = q_new, e_new, J_new, err_new
-    return q, err
+    return q, err, e, J
 
 
 def _nearest_step(J: np.ndarray, e: np.ndarray, d: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
@@ -243,26 +289,33 @@ def nearest(chain: Chain, q, q_ref, p_t, R_t, lower, upper, *, tol: float, max_i
     """Descend from a solution q toward q_ref along the solutions.
 
     Descent from a solution q (‖e(q)‖ ≤ tol) toward q_ref along the solutions; returns a
-    solution at least as near q_ref (a KKT point of eq. 5 when it converges).
+    solution at least as near q_ref (a KKT point of eq. 5 when it converges). It stops at a
+    step shorter than ``STEP_TINY``, or at a rejected step shorter than ``RESOLUTION`` ·
+    ‖q − q_ref‖: a step δ along the solutions changes the distance by ≈ ‖δ‖² / (2‖q − q_ref‖),
+    below the distance's rounding ε‖q − q_ref‖ when ‖δ‖ < √(2ε) ‖q − q_ref‖, so such a step
+    cannot be accepted whatever its radius (q is the KKT point to rounding).
     """
-    q_r, err_r = _restore(chain, q, p_t, R_t, lower, upper)
+    q_r, err_r, e_r, J_r = _restore(chain, q, p_t, R_t, lower, upper)
     if err_r <= tol:
-        q = q_r
+        q, e, J = q_r, e_r, J_r
+    else:
+        e, J = chain.error_jacobian(q, p_t, R_t)
     radius = NEAREST_RADIUS
     dist = float(np.linalg.norm(q - q_ref))
     for _ in range(max_iter):
-        e, J = chain.error_jacobian(q, p_t, R_t)
         dq = _nearest_step(J, e, q - q_ref, lower - q, upper - q)
         step = float(np.max(np.abs(dq)))
         if step < STEP_TINY:
             break
         dq = np.clip(dq, -radius, radius)
-        q_new, err_new = _restore(chain, q + dq, p_t, R_t, lower, upper)
+        q_new, err_new, e_new, J_new = _restore(chain, q + dq, p_t, R_t, lower, upper)
         dist_new = float(np.linalg.norm(q_new - q_ref))
         if err_new <= tol and dist_new < dist:
-            q, dist = q_new, dist_new
+            q, e, J, dist = q_new, e_new, J_new, dist_new
             radius = min(2.0 * radius, 1.0)
         else:
+            if step < RESOLUTION * dist:
+                break
             radius = 0.25 * min(radius, step)
             if radius < 1e-12:
                 break
@@ -282,6 +335,25 @@ def _library():
             lib.nlm_reach.restype = f64
             lib.nlm_nearest.argtypes = [ptr, ptr, ptr, ptr, i32, ptr, ptr, f64, i32, ptr]
             lib.nlm_nearest.restype = None
+            lib.nlm_search.argtypes = [
+                ptr,
+                ptr,
+                ptr,
+                ptr,
+                ptr,
+                ptr,
+                i32,
+                ptr,
+                ptr,
+                i32,
+                f64,
+                i32,
+                i32,
+                ptr,
+                i32,
+            ]
+            lib.nlm_search.argtypes += [ptr, ptr, ptr]
+            lib.nlm_search.restype = i32
         _LIBRARY.append(lib)
     return _LIBRARY[0]
 
@@ -315,13 +387,13 @@ class Search:
             T = np.eye(4)
             T[:3, 3] = target
         self._T = T
-        self._evals = np.zeros(1)
-        self._ptr = (T.ctypes.data, self._evals.ctypes.data)
+        self._state = np.zeros(3)  # FK/Jacobian evaluations, smallest error, "over" flag (nlm_search)
+        self._ptr = (T.ctypes.data, self._state.ctypes.data)
 
     @property
     def evals(self) -> int:
         """Count the FK/Jacobian evaluations of the compiled calls so far."""
-        return int(self._evals[0])
+        return int(self._state[0])
 
     def _bounds(self, free: bool):
         c = self.chain
@@ -362,6 +434,48 @@ class Search:
             evals,
         )
         return q
+
+    def starts(
+        self, first: np.ndarray, blocks, *, tol: float, patience: int, q_ref=None, nearest_iter: int = 0
+    ):
+        """Run the starts of :func:`planner.ik.numeric._search` in C (compiled ``lib`` only).
+
+        From ``first`` (n,), then, only when it fails, from the rows of each (k, n) array of
+        the iterable ``blocks`` (drawn when needed) until a start reaches the target; that
+        solution then descends toward ``q_ref`` (:meth:`nearest`, ``nearest_iter`` steps)
+        when one is given. Returns (q, error, over): the configuration (the last one tried
+        when every start fails), the smallest error seen [m and rad], and the first
+        solution without limits that does not wrap into them (None if none).
+        """
+        c, lib = self.chain, self.lib
+        T, state = self._ptr
+        self._state[1:] = (np.inf, 0.0)
+        out = np.empty(2 * c.n)
+        q_ptr, over_ptr = out.ctypes.data, out.ctypes.data + 8 * c.n
+        ref = None
+        if q_ref is not None and nearest_iter > 0:
+            q_ref = np.ascontiguousarray(q_ref, dtype=float)
+            ref = q_ref.ctypes.data
+        args = (c.ptr["packed"], c.ptr["lower"], c.ptr["upper"], c.ptr["free_lower"], c.ptr["free_upper"], T)
+        tail = (
+            tol,
+            int(patience),
+            int(c.wraps),
+            ref,
+            int(nearest_iter) if ref else 0,
+            q_ptr,
+            over_ptr,
+            state,
+        )
+        first = np.ascontiguousarray(first, dtype=float)
+        found = lib.nlm_search(*args, int(self.pose), first.ctypes.data, None, 0, *tail)
+        if found == -2:
+            for block in blocks:
+                found = lib.nlm_search(*args, int(self.pose), None, block.ctypes.data, block.shape[0], *tail)
+                if found != -2:
+                    break
+        over = out[c.n :].copy() if self._state[2] else None
+        return out[: c.n].copy(), float(self._state[1]), over
 
     def error_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
         """E (m,) and J (m, n) at q from the compiled chain (Python path: Pinocchio)."""
