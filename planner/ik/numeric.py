@@ -66,16 +66,21 @@ class _Problem:
         self.pose = target.shape == (4, 4)
         self.p_target = target[:3, 3] if self.pose else target
         self.R_target = target[:3, :3] if self.pose else None
+        self._goal = pin.SE3(target[:3, :3].copy(), target[:3, 3].copy()) if self.pose else None
 
     def error(self, q: np.ndarray) -> float:
-        """‖e(q)‖ through Pinocchio's forward kinematics (m and rad)."""
-        T = self.arm._fk(q)
-        e = self.p_target - T[:3, 3]
-        sq = float(e @ e)
-        if self.pose:
-            w = pin.log3(self.R_target @ T[:3, :3].T)
-            sq += float(w @ w)
-        return math.sqrt(sq)
+        """‖e(q)‖ through Pinocchio's forward kinematics (m and rad).
+
+        ‖e‖² = ‖p* − p(q)‖² + θ², θ the angle of R* R(q)ᵀ, computed as that of the similar
+        matrix R(q)ᵀ R* from M(q)⁻¹ M* = (R(q)ᵀ R*, R(q)ᵀ (p* − p(q))) (the same norms).
+        """
+        arm = self.arm
+        pin.forwardKinematics(arm._model, arm.data, q)
+        M = pin.updateFramePlacement(arm._model, arm.data, arm.frame_id)
+        if self._goal is None:
+            return math.dist(self.p_target.tolist(), M.translation.tolist())
+        D = M.actInv(self._goal)
+        return math.hypot(*D.translation.tolist(), *pin.log3(D.rotation).tolist())
 
 
 def _reach_bound(arm) -> tuple[np.ndarray, float]:
@@ -166,7 +171,7 @@ def _violations(arm, q: np.ndarray) -> str:
 
 def _verified(prob: _Problem, q: np.ndarray, tol: float) -> np.ndarray:
     """Q clipped into the limits, after checking ‖e(q)‖ ≤ tol (else SolverError)."""
-    q = np.clip(q, prob.arm.lower, prob.arm.upper)
+    q = np.minimum(np.maximum(q, prob.arm.lower), prob.arm.upper)
     err = prob.error(q)
     if not err <= tol:
         raise SolverError(
@@ -219,18 +224,18 @@ def _search(search, arm, q0, rng, *, tol: float, patience: int, restarts: int):
     return q, best_err, over
 
 
-def _compiled_search(search, start, q0, tol: float, max_iter: int, restarts: int, seed, nearest: bool):
+def _compiled_search(search, q0, tol: float, max_iter: int, restarts: int, seed, nearest: bool):
     """Run the two rounds of :func:`_search` and the nearest phase compiled: (q, ‖e(q)‖, over).
 
-    The same starts as :func:`_search` (q0 clipped, then the seed's restarts from
-    :func:`planner.ik.numeric_lm.restart_blocks`), each round one or two calls into C.
+    The same starts as :func:`_search` (q0 clipped into the limits, then the seed's restarts
+    from :func:`planner.ik.numeric_lm.restart_blocks`), each round one or two calls into C.
     """
     chain = search.chain
-    q, err, over_q = start, np.inf, None
+    q, err, over_q = q0, np.inf, None
     for patience in (max_iter, _SLOW_ROUND * max_iter):
         blocks = numeric_lm.restart_blocks(chain, seed, restarts)
         q, err, over_q = search.starts(
-            start,
+            q0,
             blocks,
             tol=tol,
             patience=patience,
@@ -249,16 +254,17 @@ def _is_rigid(v: list) -> bool:
     tolerances of :func:`planner._checks.as_pose`: ‖RᵀR − I‖∞ ≤ 10⁻⁶, det R > 0, last row
     (0, 0, 0, 1) within 10⁻⁶), in scalar arithmetic (no array temporaries).
     """
-    rows = (v[0:3], v[4:7], v[8:11])
-    for i in range(3):
-        for j in range(i, 3):
-            dot = sum(rows[k][i] * rows[k][j] for k in range(3))
-            if abs(dot - (1.0 if i == j else 0.0)) > 1e-6:
-                return False
-    (a, b, c), (d, e, f), (g, h, k) = rows
+    a, b, c, _, d, e, f, _, g, h, k, _, x, y, z, w = v
+    gram = (  # RᵀR − I: the products of the columns (a, d, g), (b, e, h), (c, f, k)
+        a * a + d * d + g * g - 1.0,
+        b * b + e * e + h * h - 1.0,
+        c * c + f * f + k * k - 1.0,
+        a * b + d * e + g * h,
+        a * c + d * f + g * k,
+        b * c + e * f + h * k,
+    )
     det = a * (e * k - f * h) - b * (d * k - f * g) + c * (d * h - e * g)
-    last = (v[12], v[13], v[14], v[15] - 1.0)
-    return det > 0 and max(abs(x) for x in last) <= 1e-6
+    return det > 0 and max(map(abs, (*gram, x, y, z, w - 1.0))) <= 1e-6
 
 
 def _as_target(target) -> np.ndarray:
@@ -270,7 +276,7 @@ def _as_target(target) -> np.ndarray:
     arr = np.asarray(target, dtype=float) if not isinstance(target, (str, bytes)) else None
     if arr is not None and arr.shape in ((3,), (4, 4)):
         v = arr.ravel().tolist()
-        if all(math.isfinite(x) for x in v) and (arr.shape == (3,) or _is_rigid(v)):
+        if math.isfinite(sum(v)) and (arr.shape == (3,) or _is_rigid(v)):  # a NaN or ±inf makes the sum one
             return np.ascontiguousarray(arr)
         return as_pose(arr, "target") if arr.shape == (4, 4) else as_vector(arr, 3, "target")
     shape = None if arr is None else arr.shape
@@ -367,7 +373,7 @@ def solve_numeric(
     if chain.reach_bound is None:
         chain.reach_bound = _reach_bound(arm)
     origin, radius = chain.reach_bound
-    distance = float(np.linalg.norm(prob.p_target - origin))
+    distance = math.dist(prob.p_target, origin)
     if distance > radius * (1.0 + 1e-12):
         raise Unreachable(
             f"the target {kind} is out of reach of {arm.name}: its position is {distance:.4g} m from "
@@ -383,12 +389,12 @@ def solve_numeric(
             rngs.append(np.random.default_rng(seed))
         return rngs[0]
 
-    start = np.clip(q0, arm.lower, arm.upper)
-    if lib is not None:  # both rounds and the nearest phase in C
-        q, err, over = _compiled_search(search, start, q0, tol, int(max_iter), int(restarts), seed, nearest)
+    if lib is not None:  # both rounds and the nearest phase in C (which clips q0 into the limits)
+        q, err, over = _compiled_search(search, q0, tol, int(max_iter), int(restarts), seed, nearest)
         if err <= tol:
             return _verified(prob, q, tol)
     else:
+        start = np.clip(q0, arm.lower, arm.upper)
         q, err, over = _search(
             search, arm, start, rng, tol=tol, patience=int(max_iter), restarts=int(restarts)
         )

@@ -27,6 +27,8 @@
 #define NEAREST_RADIUS 0.5
 #define STEP_TINY 1e-13
 #define RESOLUTION 2.2e-8
+#define BETA_MIN 0.05
+#define BETA_MAX 20.0
 
 /* T (16) and J (6 × n, row-major: linear rows then angular, base-aligned) at q. */
 static void fk_jac(const double *ch, const double *q, double *T, double *J)
@@ -427,12 +429,32 @@ static void nearest_step(int m, int n, const double *J, const double *e, const d
     }
 }
 
+/* numeric_lm._projected: g (n) = d − J⁺ J d, d = q − q_ref projected onto the null space of J. */
+static void projected(int m, int n, const double *J, const double *q, const double *q_ref, double *g)
+{
+    double d[MAXN], b[MAXM], x[MAXN];
+    int cols[MAXN];
+    for (int i = 0; i < n; i++) {
+        d[i] = q[i] - q_ref[i];
+        cols[i] = i;
+    }
+    for (int a = 0; a < m; a++) {
+        b[a] = 0.0;
+        for (int i = 0; i < n; i++)
+            b[a] += J[a * n + i] * d[i];
+    }
+    damped_lstsq(m, n, J, cols, n, b, DAMPING_FLOOR, x);
+    for (int i = 0; i < n; i++)
+        g[i] = d[i] - x[i];
+}
+
 /* numeric_lm.nearest: descent from the solution q (in/out) toward q_ref. */
 void nlm_nearest(const double *ch, const double *lower, const double *upper, const double *target, int pose,
                  double *q, const double *q_ref, double tol, int max_iter, double *evals)
 {
     int n = (int)ch[0], m = pose ? 6 : 3;
     double q_r[MAXN], e[MAXM], J[MAXM * MAXN], e_r[MAXM], J_r[MAXM * MAXN], dq[MAXN], q_new[MAXN];
+    double g[MAXN], g_new[MAXN], scaled[MAXN];
     memcpy(q_r, q, n * sizeof(double));
     if (restore(ch, lower, upper, target, pose, q_r, e_r, J_r, evals) <= tol) {
         memcpy(q, q_r, n * sizeof(double));
@@ -442,26 +464,41 @@ void nlm_nearest(const double *ch, const double *lower, const double *upper, con
         error_jacobian(ch, target, pose, q, e, J);
         evals[0] += 1;
     }
-    double radius = NEAREST_RADIUS, dist = distance(n, q, q_ref);
+    double radius = NEAREST_RADIUS, beta = 1.0, dist = distance(n, q, q_ref);
+    projected(m, n, J, q, q_ref, g);
     for (int it = 0; it < max_iter; it++) {
-        nearest_step(m, n, J, e, q, q_ref, lower, upper, dq);
-        double step = 0.0;
-        for (int i = 0; i < n; i++)
+        for (int i = 0; i < n; i++) /* the model dᵀδ + ½β‖δ‖²: the unit-model step of q_ref + d/β */
+            scaled[i] = q[i] - (q[i] - q_ref[i]) / beta;
+        nearest_step(m, n, J, e, q, scaled, lower, upper, dq);
+        double step = 0.0, length = 0.0;
+        for (int i = 0; i < n; i++) {
             step = fmax(step, fabs(dq[i]));
+            length += dq[i] * dq[i];
+        }
         if (step < STEP_TINY)
             break;
+        length = sqrt(length);
         for (int i = 0; i < n; i++)
             q_new[i] = q[i] + (dq[i] < -radius ? -radius : (dq[i] > radius ? radius : dq[i]));
         double err_new = restore(ch, lower, upper, target, pose, q_new, e_r, J_r, evals);
         double dist_new = distance(n, q_new, q_ref);
         if (err_new <= tol && dist_new < dist) {
+            double sy = 0.0, ss = 0.0;
+            projected(m, n, J_r, q_new, q_ref, g_new);
+            for (int i = 0; i < n; i++) {
+                double s = q_new[i] - q[i];
+                sy += s * (g_new[i] - g[i]);
+                ss += s * s;
+            }
+            beta = sy > 0.0 ? fmin(fmax(sy / ss, BETA_MIN), BETA_MAX) : 1.0; /* numeric_lm._curvature */
             memcpy(q, q_new, n * sizeof(double));
             memcpy(e, e_r, m * sizeof(double));
             memcpy(J, J_r, m * n * sizeof(double));
+            memcpy(g, g_new, n * sizeof(double));
             dist = dist_new;
             radius = fmin(2.0 * radius, 1.0);
         } else {
-            if (step < RESOLUTION * dist) /* below what the distance can resolve: q is the KKT point */
+            if (length * sqrt(beta) < RESOLUTION * dist) /* below the distance's resolution: the KKT point */
                 break;
             radius = 0.25 * fmin(radius, step);
             if (radius < 1e-12)
@@ -530,7 +567,7 @@ static double one_start(const double *ch, const double *lower, const double *upp
     return err;
 }
 
-/* numeric._search over the start `first` (n; may be NULL) and then the count rows of `starts`
+/* numeric._search over the start `first` (n; may be NULL), clipped into the limits, and then the count rows of `starts`
  * (count × n), stopping at the first that reaches the target (‖e‖ ≤ tol); that solution, in q (n),
  * then descends toward q_ref (nlm_nearest) when nearest_iter > 0. Returns the index of that start
  * (−1 for first, 0 … count − 1 for the rows), or −2 when none succeeds (q then holds the last
@@ -543,8 +580,13 @@ int nlm_search(const double *ch, const double *lower, const double *upper, const
                int nearest_iter, double *q, double *over, double *state)
 {
     int n = (int)ch[0], found = -2;
+    double clipped[MAXN];
+    if (first) {
+        memcpy(clipped, first, n * sizeof(double));
+        clip(n, clipped, lower, upper);
+    }
     for (int a = first ? -1 : 0; a < count && found == -2; a++) {
-        const double *s = a < 0 ? first : starts + (size_t)a * n;
+        const double *s = a < 0 ? clipped : starts + (size_t)a * n;
         double err =
             one_start(ch, lower, upper, free_lower, free_upper, target, pose, s, tol, patience, wraps, q, over, state);
         state[1] = fmin(state[1], err);

@@ -26,18 +26,21 @@ search stops at ‖e‖ ≤ tol, at a stall (μ > 10⁸), or when ‖e‖ has no
 ``patience`` iterations (at most ``REACH_CAP · patience`` in all).
 
 **Nearest** (eq. 5 of Hersch & Billard, min ½‖q − q_ref‖² on the solutions): from a
-solution q, the step δ = argmin ½‖q + δ − q_ref‖² s.t. J_F δ_F = e over the joints F not
-held at a limit (δ_F = −d_F + J_F⁺ (e + J_F d_F), d = q − q_ref; a joint that δ would push
-out of its limits is held at the limit), clipped into
-and a trust radius, followed by Gauss–Newton restoration onto e = 0; a step is kept when
-the restored point is a solution nearer to q_ref. The fixed point, δ_F = 0, is the
-stationarity d_F ∈ range(J_Fᵀ) of eq. 5 (a KKT point).
+solution q, the step δ = argmin dᵀδ + ½β‖δ‖² s.t. J_F δ_F = e over the joints F not held
+at a limit (δ_F = −d_F/β + J_F⁺ (e + J_F d_F/β), d = q − q_ref; a joint that δ would push
+out of its limits is held at the limit), clipped into a trust radius, followed by
+Gauss–Newton restoration onto e = 0; a step is kept when the restored point is a solution
+nearer to q_ref. β is the Barzilai–Borwein secant estimate of the distance's curvature
+along the solutions (1 at the start: the projected-gradient step; for a 7-joint arm and a
+pose target the solutions form a curve and β is the secant of its 1-D problem). The fixed
+point, δ_F = 0, is the stationarity d_F ∈ range(J_Fᵀ) of eq. 5 (a KKT point).
 """
 
 from __future__ import annotations
 
 import ctypes
 import os
+import threading
 import weakref
 
 import numpy as np
@@ -55,7 +58,8 @@ TIGHT = 1e-14  # restoration target inside the nearest phase
 RESTORE_STEPS = 8  # Gauss–Newton steps of one restoration
 NEAREST_RADIUS = 0.5  # first trust radius of the nearest phase [rad or m]
 STEP_TINY = 1e-13  # a nearest step this small is the KKT point
-RESOLUTION = 2.2e-8  # √(2ε): a rejected nearest step below RESOLUTION · ‖q − q_ref‖ ends the descent
+RESOLUTION = 2.2e-8  # √(2ε): a rejected nearest step below RESOLUTION · ‖q − q_ref‖ / √β ends it
+BETA_MIN, BETA_MAX = 0.05, 20.0  # safeguards of the nearest phase's curvature estimate β
 MAX_JOINTS_COMPILED = 32  # the C code's fixed array size (MAXN)
 
 _SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "numeric_lm.c")
@@ -89,9 +93,26 @@ class Chain:
         self.free_lower, self.free_upper = np.full(arm.n, -free), np.full(arm.n, free)
         names = ("packed", "lower", "upper", "free_lower", "free_upper")
         self.ptr = {name: getattr(self, name).ctypes.data for name in names}
+        self.search_args = tuple(self.ptr[name] for name in names)  # the first five of nlm_search
+        self._scratch = threading.local()
         # (centre, radius) of the hand's reach, set by solve_numeric
         self.reach_bound: tuple[np.ndarray, float] | None = None
         self.restarts: dict[tuple[int, int], np.ndarray] = {}  # first restart blocks (restart_blocks)
+
+    def scratch(self) -> tuple[np.ndarray, int]:
+        """Return this thread's work buffer of :meth:`Search.starts` and its address.
+
+        19 + 4n doubles: the target pose (16, row-major), the state of nlm_search (3), then
+        q, over, the first start and q_ref (n each). One per thread, its address looked up
+        once (that lookup costs more than a short search); a call fills it first.
+        """
+        local = self._scratch
+        try:
+            return local.buf, local.address
+        except AttributeError:
+            local.buf = np.zeros(19 + 4 * self.n)
+            local.address = local.buf.ctypes.data
+            return local.buf, local.address
 
     def error_jacobian(self, q: np.ndarray, p_target, R_target) -> tuple[np.ndarray, np.ndarray]:
         """E (m,) and J (m, n) at q (m = 6 for a pose target, else 3), through Pinocchio."""
@@ -285,36 +306,55 @@ def _nearest_step(J: np.ndarray, e: np.ndarray, d: np.ndarray, lb: np.ndarray, u
     return dq
 
 
+def _projected(J: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """P d = d − J⁺ J d (n,): d projected onto the null space of J (the tangent of the solutions)."""
+    return d - _damped_lstsq(J, J @ d, DAMPING_FLOOR)
+
+
+def _curvature(s: np.ndarray, y: np.ndarray) -> float:
+    """β = sᵀy / sᵀs, within [BETA_MIN, BETA_MAX]; 1 when sᵀy ≤ 0 (no positive curvature seen)."""
+    sy = float(s @ y)
+    return min(max(sy / float(s @ s), BETA_MIN), BETA_MAX) if sy > 0.0 else 1.0
+
+
 def nearest(chain: Chain, q, q_ref, p_t, R_t, lower, upper, *, tol: float, max_iter: int) -> np.ndarray:
     """Descend from a solution q toward q_ref along the solutions.
 
     Descent from a solution q (‖e(q)‖ ≤ tol) toward q_ref along the solutions; returns a
-    solution at least as near q_ref (a KKT point of eq. 5 when it converges). It stops at a
-    step shorter than ``STEP_TINY``, or at a rejected step shorter than ``RESOLUTION`` ·
-    ‖q − q_ref‖: a step δ along the solutions changes the distance by ≈ ‖δ‖² / (2‖q − q_ref‖),
-    below the distance's rounding ε‖q − q_ref‖ when ‖δ‖ < √(2ε) ‖q − q_ref‖, so such a step
-    cannot be accepted whatever its radius (q is the KKT point to rounding).
+    solution at least as near q_ref (a KKT point of eq. 5 when it converges). Each step
+    solves the model min dᵀδ + ½β‖δ‖² s.t. J_F δ_F = e (:func:`_nearest_step` with d/β),
+    β the Barzilai–Borwein estimate sᵀy / sᵀs of the distance's curvature along the
+    solutions from the last kept step s and the change y of the projected gradient P d
+    (:func:`_projected`, :func:`_curvature`); β = 1 is the projected-gradient step. It stops
+    at a step shorter than ``STEP_TINY``, or at a rejected step δ with
+    ‖δ‖ < ``RESOLUTION`` · ‖q − q_ref‖ / √β: the model predicts a change of the distance of
+    ≈ β‖δ‖² / (2‖q − q_ref‖), below its rounding ε‖q − q_ref‖ there (RESOLUTION = √(2ε)), so
+    such a step cannot be accepted whatever its radius (q is the KKT point to rounding).
     """
     q_r, err_r, e_r, J_r = _restore(chain, q, p_t, R_t, lower, upper)
     if err_r <= tol:
         q, e, J = q_r, e_r, J_r
     else:
         e, J = chain.error_jacobian(q, p_t, R_t)
-    radius = NEAREST_RADIUS
+    radius, beta = NEAREST_RADIUS, 1.0
     dist = float(np.linalg.norm(q - q_ref))
+    g = _projected(J, q - q_ref)
     for _ in range(max_iter):
-        dq = _nearest_step(J, e, q - q_ref, lower - q, upper - q)
+        dq = _nearest_step(J, e, (q - q_ref) / beta, lower - q, upper - q)
         step = float(np.max(np.abs(dq)))
         if step < STEP_TINY:
             break
+        length = float(np.linalg.norm(dq))
         dq = np.clip(dq, -radius, radius)
         q_new, err_new, e_new, J_new = _restore(chain, q + dq, p_t, R_t, lower, upper)
         dist_new = float(np.linalg.norm(q_new - q_ref))
         if err_new <= tol and dist_new < dist:
-            q, e, J, dist = q_new, e_new, J_new, dist_new
+            g_new = _projected(J_new, q_new - q_ref)
+            beta = _curvature(q_new - q, g_new - g)
+            q, e, J, g, dist = q_new, e_new, J_new, g_new, dist_new
             radius = min(2.0 * radius, 1.0)
         else:
-            if step < RESOLUTION * dist:
+            if length * np.sqrt(beta) < RESOLUTION * dist:
                 break
             radius = 0.25 * min(radius, step)
             if radius < 1e-12:
@@ -382,13 +422,21 @@ class Search:
         self.p_t = target[:3, 3] if self.pose else target
         self.R_t = target[:3, :3] if self.pose else None
         if self.pose:
-            T = np.ascontiguousarray(target, dtype=float)
+            T = target.ravel().copy()
         else:
-            T = np.eye(4)
-            T[:3, 3] = target
-        self._T = T
+            T = np.zeros(16)
+            T[0] = T[5] = T[10] = T[15] = 1.0
+            T[3], T[7], T[11] = target
+        self._target = T  # the target pose, row-major (16,)
         self._state = np.zeros(3)  # FK/Jacobian evaluations, smallest error, "over" flag (nlm_search)
-        self._ptr = (T.ctypes.data, self._state.ctypes.data)
+        self._addresses: tuple[int, int] | None = None
+
+    @property
+    def _ptr(self) -> tuple[int, int]:
+        """The addresses of the target pose and of the state, for the calls outside :meth:`starts`."""
+        if self._addresses is None:
+            self._addresses = (self._target.ctypes.data, self._state.ctypes.data)
+        return self._addresses
 
     @property
     def evals(self) -> int:
@@ -440,7 +488,8 @@ class Search:
     ):
         """Run the starts of :func:`planner.ik.numeric._search` in C (compiled ``lib`` only).
 
-        From ``first`` (n,), then, only when it fails, from the rows of each (k, n) array of
+        From ``first`` (n,) clipped into the limits, then, only when it fails, from the rows
+        of each C-contiguous float64 (k, n) array of
         the iterable ``blocks`` (drawn when needed) until a start reaches the target; that
         solution then descends toward ``q_ref`` (:meth:`nearest`, ``nearest_iter`` steps)
         when one is given. Returns (q, error, over): the configuration (the last one tried
@@ -448,34 +497,28 @@ class Search:
         solution without limits that does not wrap into them (None if none).
         """
         c, lib = self.chain, self.lib
-        T, state = self._ptr
-        self._state[1:] = (np.inf, 0.0)
-        out = np.empty(2 * c.n)
-        q_ptr, over_ptr = out.ctypes.data, out.ctypes.data + 8 * c.n
-        ref = None
+        n = c.n
+        buf, base = c.scratch()
+        buf[:16] = self._target
+        buf[16], buf[17], buf[18] = self._state[0], np.inf, 0.0
+        buf[19 + 2 * n : 19 + 3 * n] = first
+        ref, steps = None, 0
         if q_ref is not None and nearest_iter > 0:
-            q_ref = np.ascontiguousarray(q_ref, dtype=float)
-            ref = q_ref.ctypes.data
-        args = (c.ptr["packed"], c.ptr["lower"], c.ptr["upper"], c.ptr["free_lower"], c.ptr["free_upper"], T)
-        tail = (
-            tol,
-            int(patience),
-            int(c.wraps),
-            ref,
-            int(nearest_iter) if ref else 0,
-            q_ptr,
-            over_ptr,
-            state,
-        )
-        first = np.ascontiguousarray(first, dtype=float)
-        found = lib.nlm_search(*args, int(self.pose), first.ctypes.data, None, 0, *tail)
+            buf[19 + 3 * n :] = q_ref
+            ref, steps = base + 8 * (19 + 3 * n), int(nearest_iter)
+        at, state = base + 8 * 19, base + 8 * 16
+        tail = (tol, int(patience), int(c.wraps), ref, steps, at, at + 8 * n, state)
+        head = (*c.search_args, base, int(self.pose))
+        found = lib.nlm_search(*head, at + 16 * n, None, 0, *tail)
         if found == -2:
             for block in blocks:
-                found = lib.nlm_search(*args, int(self.pose), None, block.ctypes.data, block.shape[0], *tail)
+                address = block.__array_interface__["data"][0]
+                found = lib.nlm_search(*head, None, address, block.shape[0], *tail)
                 if found != -2:
                     break
-        over = out[c.n :].copy() if self._state[2] else None
-        return out[: c.n].copy(), float(self._state[1]), over
+        self._state[0] = buf[16]
+        over = buf[19 + n : 19 + 2 * n].copy() if buf[18] else None
+        return buf[19 : 19 + n].copy(), float(buf[17]), over
 
     def error_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
         """E (m,) and J (m, n) at q from the compiled chain (Python path: Pinocchio)."""
