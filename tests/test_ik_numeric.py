@@ -240,3 +240,123 @@ def test_compiled_matches_python(name, request):
                 nb = ref.nearest(qb, q0, tol=1e-10, max_iter=200)
                 assert abs(np.linalg.norm(na - q0) - np.linalg.norm(nb - q0)) < 1e-6
     assert same >= 18  # rounding may send a rare iteration elsewhere, not a pattern
+
+
+def _unconstrained(J, e, lam):
+    """Argmin ½‖J δ − e‖² + ½λ‖δ‖², from the normal equations (independent of the solver's QR)."""
+    return np.linalg.solve(J.T @ J + lam * np.eye(J.shape[1]), J.T @ e)
+
+
+def test_box_step_releases_what_the_clipped_start_holds_wrongly():
+    """The box step starts from the unconstrained minimizer clipped into the box.
+
+    Where that clipped set is not the optimal active set (a clipped variable ends inside the
+    box, or one inside ends on a bound), the result still satisfies the box problem's KKT
+    conditions; the family below has such cases, so the release path is exercised.
+    """
+    rng = np.random.default_rng(44)
+    lib = numeric_lm.compiled()
+    changed = 0
+    for _ in range(400):
+        m, n = rng.choice([3, 6]), int(rng.integers(4, 8))
+        J = rng.normal(size=(m, n)) @ np.diag(10.0 ** rng.uniform(-1, 1, n))  # uneven columns
+        e = rng.normal(size=m)
+        lam = 10.0 ** rng.uniform(-6, -1)
+        lb, ub = -rng.uniform(0.01, 0.3, n), rng.uniform(0.01, 0.3, n)
+        x = _unconstrained(J, e, lam)
+        clipped = (x < lb) | (x > ub)
+        dq = numeric_lm.box_lm_step(J, e, lam, lb, ub)
+        scale = 1.0 + np.abs(J.T @ e).max()
+        assert _box_kkt(J, e, lam, lb, ub, dq) < 1e-9 * scale
+        active = np.isclose(dq, lb, atol=1e-12) | np.isclose(dq, ub, atol=1e-12)
+        changed += bool(np.any(active != clipped))
+        if lib is not None:
+            np.testing.assert_allclose(
+                numeric_lm.box_lm_step_compiled(lib, J, e, lam, lb, ub), dq, atol=1e-10
+            )
+    assert changed >= 20
+
+
+def test_restart_blocks_are_the_seeds_draws_in_order(panda):
+    """The restart table is default_rng(seed).uniform(lower, upper) drawn once per restart, in order.
+
+    Across block boundaries, for a cached first block, and for a seed that is not an int.
+    """
+    chain = numeric_lm.Chain(panda)
+    for seed, restarts in (
+        (3, 5),
+        (3, 5),
+        (7, numeric_lm.RESTART_BLOCK),
+        (9, 2 * numeric_lm.RESTART_BLOCK + 17),
+    ):
+        for _ in range(2):  # the second time from the cached first block
+            rows = np.concatenate(list(numeric_lm.restart_blocks(chain, seed, restarts)))
+            rng = np.random.default_rng(seed)
+            expected = np.array([rng.uniform(panda.lower, panda.upper) for _ in range(restarts)])
+            assert np.array_equal(rows, expected)
+    seq = np.random.SeedSequence(5)
+    rows = np.concatenate(list(numeric_lm.restart_blocks(chain, seq, 4)))
+    assert np.array_equal(
+        rows, np.random.default_rng(np.random.SeedSequence(5)).uniform(panda.lower, panda.upper, (4, 7))
+    )
+    assert list(numeric_lm.restart_blocks(chain, 0, 0)) == []
+
+
+@pytest.mark.skipif(numeric_lm.compiled() is None, reason="no C compiler")
+def test_compiled_search_matches_the_python_starts(panda):
+    """The C loop over the starts (nlm_search) and numeric._search find the same solutions.
+
+    Targets whose search from q0 fails are included (the restarts then run), position and
+    pose targets; the Python loop runs the NumPy reference on the same starts.
+    """
+    from planner.ik import numeric
+
+    chain = numeric_lm.chain_of(panda)
+    lib = numeric_lm.compiled()
+    rng = np.random.default_rng(45)
+    same = restarted = 0
+    for i in range(24):
+        T = panda.fk(rng.uniform(panda.lower, panda.upper))
+        target = T if i % 2 else T[:3, 3].copy()
+        q0 = rng.uniform(panda.lower, panda.upper)
+        fast = numeric_lm.Search(chain, target, lib)
+        qa, ea, _ = fast.starts(q0, numeric_lm.restart_blocks(chain, i, 50), tol=1e-10, patience=20)
+        draws = np.random.default_rng(i)
+        ref = numeric_lm.Search(chain, target, None)
+        qb, eb, _ = numeric._search(ref, panda, q0, lambda d=draws: d, tol=1e-10, patience=20, restarts=50)
+        assert ea <= 1e-10 and eb <= 1e-10
+        for q in (qa, qb):
+            assert panda.within_limits(q)
+        restarted += numeric_lm.Search(chain, target, lib).starts(q0, [], tol=1e-10, patience=20)[1] > 1e-10
+        same += np.abs(qa - qb).max() < 1e-7
+    assert restarted >= 3
+    assert same >= 21  # rounding may send a rare iteration elsewhere, not a pattern
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["C", "Python"])
+def test_nearest_phase_ends_at_a_kkt_point_on_the_panda(panda, compiled, monkeypatch):
+    """Seeds far from the solutions (uniform in the limits): the descent ends at a KKT point of eq. 5.
+
+    The KKT residual is computed here from Pinocchio's Jacobian, and the answer is never farther
+    from q0 than the first solution found (nearest=False, same seed).
+    """
+    if compiled and numeric_lm.compiled() is None:
+        pytest.skip("no C compiler")
+    if not compiled:
+        monkeypatch.setattr(numeric_lm, "compiled", lambda: None)
+    rng = np.random.default_rng(46)
+    moved = 0
+    for i in range(16 if compiled else 6):
+        T = panda.fk(rng.uniform(panda.lower, panda.upper))
+        pose = i % 2 == 0
+        target = T if pose else T[:3, 3].copy()
+        q0 = rng.uniform(panda.lower, panda.upper)
+        q_any = pl.ik.solve_numeric(panda, target, q0, nearest=False, closed_form=False, seed=i)
+        q = pl.ik.solve_numeric(panda, target, q0, closed_form=False, seed=i)
+        assert panda.within_limits(q)
+        reached = panda.fk(q) if pose else panda.position(q)
+        assert np.max(np.abs(reached - target)) < 1e-9
+        assert np.linalg.norm(q - q0) <= np.linalg.norm(q_any - q0) + 1e-8
+        assert _kkt_residual(panda, q, q0, pose=pose) < 1e-6
+        moved += np.linalg.norm(q - q0) < np.linalg.norm(q_any - q0) - 1e-3
+    assert moved >= 3
