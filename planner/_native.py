@@ -1,9 +1,11 @@
 """C sources compiled by the system compiler, once per machine, into a checked cache folder.
 
-Two parts of the toolkit run compiled C: the hand-cost derivatives of the trajectory
-optimizer (CasADi-generated for each arm, :mod:`planner.trajopt.nlp`) and the θ1 search of
-the ARMAR IK (hand-written, :mod:`planner.ik.armar.native`, which is also built into the wheel
-when the package is built). What is compiled at run time is kept under
+Parts of the toolkit run compiled C: the hand-cost derivatives of the trajectory optimizer
+(CasADi-generated for each arm, :mod:`planner.trajopt.nlp`) and the hand-written kernels of
+the IK (the θ1 search of ARMAR, :mod:`planner.ik.armar.native`, the q7 search of the Panda,
+the numeric IK), which are also built into the wheel when the package is built. The same
+folder keeps the trajectory optimizer's built NLPs, serialized by CasADi
+(:func:`store_checked`, :func:`read_checked`). What is compiled at run time is kept under
 ``$PLANNER_CACHE_DIR`` (else ``$XDG_CACHE_HOME/planner``, else ``~/.cache/planner``), named
 by a hash of the source and flags, so a changed source is rebuilt and never mixed up with
 an old library. ``PLANNER_COMPILE=0`` turns compiling off; callers then fall back to their
@@ -19,7 +21,8 @@ loaded:
   fails the check is rebuilt, never loaded.
 
 A folder that fails its check is not used at all: the callers take their Python paths and
-:func:`cache_problem` says why.
+:func:`cache_problem` says why. Data files (the serialized NLPs) follow the same rules: an
+owner-only file beside its ``.sha256`` record, read once and hashed as read before use.
 """
 
 from __future__ import annotations
@@ -45,6 +48,9 @@ __all__ = [
     "file_digest",
     "load_library",
     "packaged_library",
+    "read_checked",
+    "store_checked",
+    "trusted_library",
 ]
 
 
@@ -93,6 +99,11 @@ def cache_problem(folder: str | None = None) -> str | None:
     return None
 
 
+def trusted_library(library: str, digest: str | None = None) -> bool:
+    """Check a compiled library before it is loaded (:func:`_trusted`), and its SHA-256 when given."""
+    return _trusted(library) and (digest is None or file_digest(library) == digest)
+
+
 def _trusted(library: str) -> bool:
     """Check that the library exists, is a regular file not writable by others, and matches its record."""
     try:
@@ -104,6 +115,43 @@ def _trusted(library: str) -> bool:
     if not stat.S_ISREG(st.st_mode) or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
         return False
     return file_digest(library) == recorded
+
+
+def store_checked(path: str, data: bytes) -> None:
+    """Write ``data`` to ``path`` (owner-only, atomically) and then its ``<path>.sha256`` record.
+
+    Raises OSError when the file cannot be written (the callers then keep no copy).
+    """
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+    os.chmod(path, 0o600)
+    with atomic_path(path + ".sha256") as tmp_record:
+        with open(tmp_record, "w", encoding="ascii") as fh:
+            fh.write(hashlib.sha256(data).hexdigest() + "\n")
+    os.chmod(path + ".sha256", 0o600)
+
+
+def read_checked(path: str, *, digest: str | None = None) -> bytes | None:
+    """Return the content of ``path`` when it can be trusted, else None.
+
+    Trusted: a regular file (not a symbolic link) not writable by group or others, whose
+    SHA-256 (of the bytes read here, the ones returned) equals its ``<path>.sha256`` record,
+    and ``digest`` when one is given.
+    """
+    try:
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode) or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+            return None
+        with open(path + ".sha256", encoding="ascii") as fh:
+            recorded = fh.read().strip()
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if digest is not None and recorded != digest:
+        return None
+    return data if hashlib.sha256(data).hexdigest() == recorded else None
 
 
 def compile_library(source: str, name: str, *, flags: str, salt: str = "") -> str | None:

@@ -235,7 +235,8 @@ def _problem(arm, q0, target, q_goal, duration, knots, cost, v_max, a_max, j_max
         kind = "position" if target.shape == (3,) else "pose"
     if solver is None:
         solver = "qp" if cost == "joint" else "ipopt"
-    solver = check_choice(solver, "solver", ("ipopt", "qp", *qp_solvers()))
+    if not (isinstance(solver, str) and solver in ("ipopt", "qp")):  # the QP solvers' names import qpsolvers
+        solver = check_choice(solver, "solver", ("ipopt", "qp", *qp_solvers()))
     if solver != "ipopt" and cost == "hand":
         raise InvalidInput("the hand cost is not quadratic in the joints: use solver='ipopt'")
     seed = _checked_seed(seed, n)
@@ -526,8 +527,10 @@ def min_jerk(
         :class:`~planner.results.OptimumInfo`; ``info``, its dict view: solver, status,
         iterations, solve_time and build_time [s] (IPOPT: summed
         over its solves, ``solves`` of them, a re-solve with the interval rows; build is 0
-        when the cached solver was reused; the first hand-cost build of an arm on a
-        machine also compiles its derivatives, ~10 s), derivatives (IPOPT: "compiled" or
+        when the solver was reused in this process, the load time when another process
+        had built it (:func:`planner.trajopt.nlp.hand_nlp` keeps built NLPs on disk); the
+        first hand-cost build of an arm on a machine also compiles its derivatives,
+        ~10 s), derivatives (IPOPT: "compiled" or
         "interpreted", :mod:`planner.trajopt.nlp`), warm_start, constraint_multipliers
         (IPOPT's λ_g, normalized problem), cost (the minimized objective, physical
         units: rad²/s⁵ or m²/s⁵), joint_jerk, hand_jerk (hand cost: ∫‖x⃛‖² dt by the

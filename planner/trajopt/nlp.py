@@ -36,11 +36,20 @@ vee(R_tᵀR − RᵀR_t)/2 = 0 with tr(R_tᵀR) ≥ 0 (which excludes the spurio
 solutions of the skew equation). Parameters ``p`` = [w, target position, vec(R_t)]
 so one solver per (arm, K, cost, terminal) is built and cached; bounds carry q0,
 the duration and the limits.
+
+Building the NLP (the CasADi graph, its derivatives, the IPOPT interface) takes most of the
+first hand-cost call in a process (~0.5 s for ARMAR at 50 knots). So :func:`hand_nlp` keeps
+every built NLP in the cache folder as well, serialized by CasADi under a key of everything
+it depends on (:func:`nlp_key`), and a later process deserializes it instead (its compiled
+derivative libraries are called from the copy; benchmarks/trajopt.md measures both).
 """
 
 from __future__ import annotations
 
 import contextlib
+import glob
+import hashlib
+import json
 import os
 import re
 import shutil
@@ -54,7 +63,16 @@ from typing import Any
 
 import numpy as np
 
-from planner._native import compile_enabled, compile_library
+from planner._native import (
+    cache_dir,
+    cache_problem,
+    compile_enabled,
+    compile_library,
+    file_digest,
+    read_checked,
+    store_checked,
+    trusted_library,
+)
 from planner._silence import silenced
 from planner.errors import InfeasibleProblem, NotConverged
 from planner.trajopt.transcription import Layout, cubic_range, quadratic_range
@@ -233,7 +251,7 @@ def _mapped(fn, N: int):
 
 
 def _compiled(functions, name: str, *, differentiated=()):
-    """Compile the SX ``functions`` into CasADi externals, or return None.
+    """Compile the SX ``functions`` into CasADi externals: (externals, library path), or None.
 
     The SX ``functions`` as CasADi externals of one shared library compiled by the system
     C compiler (``cc -O1``), those also in ``differentiated`` with their Jacobian
@@ -254,7 +272,7 @@ def _compiled(functions, name: str, *, differentiated=()):
             gen.add(fn.jacobian())
         gen.generate(folder + os.sep)
         library = compile_library(os.path.join(folder, f"{name}.c"), name, flags=_CFLAGS, salt=ca.__version__)  # type: ignore[attr-defined]  # casadi.pyi omits __version__
-        return None if library is None else [ca.external(fn.name(), library) for fn in functions]
+        return None if library is None else ([ca.external(fn.name(), library) for fn in functions], library)
     except RuntimeError:
         return None
     finally:
@@ -398,7 +416,8 @@ class HandNLP:
                     )
                 compiled = _COMPILED[arm]
             self.derivatives = "interpreted" if compiled is None else "compiled"
-            cost_fn, hess_fn = compiled or (interval_cost, interval_hess)
+            cost_fn, hess_fn = (interval_cost, interval_hess) if compiled is None else compiled[0]
+            self.libraries = [] if compiled is None else [compiled[1]]
             f_solver = ca.sum2(_mapped(cost_fn, N)(Y, h)) + w * f
             f = J_hand + w * f
             self.hess_lag = _hessian_of_lagrangian(arm, layout, hess_fn, terminal, G.shape[0])
@@ -407,9 +426,81 @@ class HandNLP:
             f_solver, self.derivatives = f, "interpreted"
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.oracle = ca.Function("fg", [x, p], [f, G])
-        self._problem, self._options = {"x": x, "p": p, "f": f_solver, "g": G}, options
+        self._problem: dict | None = {"x": x, "p": p, "f": f_solver, "g": G}
+        self._options: dict | None = options
         self.solver = _nlpsol(self._problem, options)
-        self._warm_solver = None
+        self._warm_solver: Any = None
+        self._pending: Any = None  # the deserializer that still holds the warm solver (cached NLPs)
+        self.origin = "built"  # or "disk": loaded from the cache folder (hand_nlp)
+
+    def _warm(self):
+        """Return the IPOPT solver with the warm-start options (built, or unpacked, at first use)."""
+        if self._warm_solver is None:
+            if self._pending is not None:
+                self._warm_solver, self._pending = self._pending.unpack(), None
+            else:
+                assert self._problem is not None and self._options is not None  # built here, not unpacked
+                self._warm_solver = _nlpsol(self._problem, {**self._options, **_WARM})
+        return self._warm_solver
+
+    def _functions(self) -> dict:
+        """Return the CasADi functions of the NLP by attribute name (those a cached copy restores)."""
+        names = ("solver", "oracle", "hand_cost", "hess_lag")
+        return {name: getattr(self, name) for name in names if hasattr(self, name)}
+
+    def packed(self) -> str:
+        """Serialize the NLP: its functions, the row bounds, then the warm solver (CasADi text).
+
+        One CasADi serializer, so the solvers' shared parts are written once; the warm
+        solver comes last and is unpacked only when a warm start asks for it.
+        """
+        import casadi as ca
+
+        out = ca.StringSerializer()
+        for fn in self._functions().values():
+            out.pack(fn)
+        out.pack(ca.DM(self.lbg))
+        out.pack(ca.DM(self.ubg))
+        out.pack(self._warm())
+        return out.encode()
+
+    def manifest(self) -> dict:
+        """Return what :meth:`unpacked` needs besides the serialized functions (JSON-ready)."""
+        rows = {
+            name: None if r is None else [r.start, r.stop]
+            for name, r in (("hull", self._hull), ("velocity", self._velocity))
+        }
+        return {
+            "functions": list(self._functions()),
+            "derivatives": self.derivatives,
+            "libraries": [[path, file_digest(path)] for path in getattr(self, "libraries", [])],
+            **rows,
+        }
+
+    @classmethod
+    def unpacked(cls, layout: Layout, cost: str, terminal: str, blob: str, manifest: dict) -> HandNLP:
+        """Restore the NLP of :meth:`packed` and :meth:`manifest`, without building anything.
+
+        Raises RuntimeError (CasADi's) on a malformed serialization.
+        """
+        import casadi as ca
+
+        self = cls.__new__(cls)
+        self.layout, self.cost, self.terminal = layout, cost, terminal
+        stream = ca.StringDeserializer(blob)
+        for name in manifest["functions"]:
+            setattr(self, name, stream.unpack())
+        self.lbg = np.asarray(stream.unpack(), dtype=float).ravel()
+        self.ubg = np.asarray(stream.unpack(), dtype=float).ravel()
+        hull, velocity = manifest["hull"], manifest["velocity"]
+        self._hull = None if hull is None else slice(*hull)
+        self._velocity = None if velocity is None else slice(*velocity)
+        self.derivatives = manifest["derivatives"]
+        self.libraries = [path for path, _ in manifest["libraries"]]
+        self._problem, self._options = None, None
+        self._warm_solver, self._pending = None, stream
+        self.origin = "disk"
+        return self
 
     @staticmethod
     def parameters(joint_weight: float, target) -> np.ndarray:
@@ -480,9 +571,7 @@ class HandNLP:
         args = dict(x0=np.clip(x0, lb, ub), p=p, lbx=lb, ubx=ub, lbg=lbg, ubg=ubg)
         solver = self.solver
         if multipliers is not None:
-            if self._warm_solver is None:
-                self._warm_solver = _nlpsol(self._problem, {**self._options, **_WARM})
-            solver = self._warm_solver
+            solver = self._warm()
             args.update(lam_x0=multipliers[0], lam_g0=multipliers[1])
         with silenced(), _interrupts() as interrupted:
             res = solver(**args)
@@ -525,25 +614,161 @@ class HandNLP:
 
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-_COMPILED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # arm → externals or None
+_COMPILED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # arm → (externals, library) or None
+
+_FORMAT = 1  # of the cached NLP files; a change of their layout changes every key
+#: The sources the built NLP depends on (the graph, the transcription's layout, fk_symbolic).
+_SOURCES = tuple(
+    os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), *part)
+    for part in (("trajopt", "nlp.py"), ("trajopt", "transcription.py"), ("robots", "arm.py"))
+)
+_SOURCE_DIGESTS: list[str] = []
+_MAX_ENTRIES = 32  # cached NLPs kept in the cache folder, the least recently used removed first
+_MAX_BYTES = 256 << 20  # nor more than this many bytes of them
+
+
+def _arm_record(arm) -> list:
+    """Everything of an arm an NLP is built from: name, joints (placement, axis, kind), tip, limits."""
+    joints = [[j.placement.tolist(), j.axis.tolist(), bool(j.revolute)] for j in arm.joints]
+    return [arm.name, arm.n, joints, arm.tip_placement.tolist(), arm.lower.tolist(), arm.upper.tolist()]
+
+
+def nlp_key(arm, layout: Layout, cost: str, terminal: str, *, hull: bool, velocity: bool) -> tuple[str, str]:
+    """Return (key, derivatives): the cache key of an NLP and the derivatives it is built with.
+
+    The key is the SHA-256 of everything the built NLP depends on: the arm (:func:`_arm_record`),
+    the knot count, cost, terminal condition and constraint rows, the IPOPT options (cold and
+    warm), the derivatives (``"compiled"`` when compiling is enabled and a C compiler is
+    found, else ``"interpreted"``) and their compiler flags, CasADi's version, the SHA-256 of
+    the sources that build it (:data:`_SOURCES`) and the file format.
+    """
+    import casadi as ca
+
+    if not _SOURCE_DIGESTS:
+        _SOURCE_DIGESTS.extend(file_digest(path) for path in _SOURCES)
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    derivatives = "compiled" if cost == "hand" and compile_enabled() and compiler else "interpreted"
+    record = {
+        "format": _FORMAT,
+        "casadi": ca.__version__,  # type: ignore[attr-defined]  # casadi.pyi omits __version__
+        "sources": _SOURCE_DIGESTS,
+        "arm": _arm_record(arm),
+        "knots": layout.knots,
+        "cost": cost,
+        "terminal": terminal,
+        "hull": hull,
+        "velocity": velocity,
+        "ipopt": sorted((k, repr(v)) for k, v in _IPOPT.items()),
+        "warm": sorted((k, repr(v)) for k, v in _WARM.items()),
+        "derivatives": derivatives,
+        "cflags": _CFLAGS,
+    }
+    text = json.dumps(record, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:32], derivatives
+
+
+def _load(folder: str, key: str, layout: Layout, cost: str, terminal: str) -> HandNLP | None:
+    """Load the NLP of ``key`` from the cache folder; None when it is absent or fails a check.
+
+    Checked before anything is deserialized: the manifest against its record, every compiled
+    library the functions call (:func:`planner._native.trusted_library`, and its SHA-256 as
+    recorded in the manifest), the serialization against its record and the manifest.
+    """
+    path = os.path.join(folder, f"nlp-{key}.json")
+    raw = read_checked(path)
+    if raw is None:
+        return None
+    try:
+        manifest = json.loads(raw)
+        blob_name, blob_digest = manifest["blob"]
+        if manifest["key"] != key or os.path.basename(blob_name) != blob_name:
+            return None
+        if not all(trusted_library(lib, digest) for lib, digest in manifest["libraries"]):
+            return None
+        blob = read_checked(os.path.join(folder, blob_name), digest=blob_digest)
+        if blob is None:
+            return None
+        nlp = HandNLP.unpacked(layout, cost, terminal, blob.decode("ascii"), manifest)
+    except (ValueError, KeyError, TypeError, RuntimeError, UnicodeDecodeError):
+        return None
+    with contextlib.suppress(OSError):
+        os.utime(path)  # recently used (_evict keeps it)
+    return nlp
+
+
+def _store(folder: str, key: str, nlp: HandNLP) -> None:
+    """Write the NLP into the cache folder (serialization, then its manifest), then evict.
+
+    Nothing is kept when writing fails.
+    """
+    try:
+        blob = nlp.packed().encode("ascii")
+        digest = hashlib.sha256(blob).hexdigest()
+        blob_name = f"nlp-{key}-{digest[:16]}.casadi"
+        store_checked(os.path.join(folder, blob_name), blob)
+        manifest = {"key": key, "blob": [blob_name, digest], **nlp.manifest()}
+        store_checked(os.path.join(folder, f"nlp-{key}.json"), json.dumps(manifest).encode())
+        for stale in glob.glob(os.path.join(folder, f"nlp-{key}-*.casadi")):  # an earlier write's
+            if os.path.basename(stale) != blob_name:
+                for leftover in (stale, stale + ".sha256"):
+                    with contextlib.suppress(OSError):
+                        os.remove(leftover)
+        _evict(folder)
+    except (OSError, RuntimeError, UnicodeEncodeError):
+        return
+
+
+def _evict(folder: str) -> None:
+    """Remove the least recently used cached NLPs beyond _MAX_ENTRIES or _MAX_BYTES."""
+    entries = []
+    for manifest in glob.glob(os.path.join(folder, "nlp-*.json")):
+        key = os.path.basename(manifest)[4:-5]
+        files = [manifest, manifest + ".sha256"]
+        files += glob.glob(os.path.join(folder, f"nlp-{key}-*.casadi*"))
+        with contextlib.suppress(OSError):
+            entries.append((os.stat(manifest).st_mtime, sum(os.path.getsize(f) for f in files), files))
+    entries.sort(reverse=True)  # the most recently used first
+    kept = total = 0
+    for _, size, files in entries:
+        kept, total = kept + 1, total + size
+        if kept > _MAX_ENTRIES or total > _MAX_BYTES:
+            for f in files:
+                with contextlib.suppress(OSError):
+                    os.remove(f)
 
 
 def hand_nlp(
     arm, layout: Layout, cost: str, terminal: str, *, hull: bool = False, velocity: bool = False
 ) -> tuple[HandNLP, float]:
-    """Return the cached solver and the time spent building it now.
+    """Return the cached solver and the time spent building or loading it now.
 
     The cached solver for (arm, K, cost, terminal, hull, velocity), and the time [s] spent
-    building it now (0 when cached). ``hull`` adds the interval Bézier-point limit rows,
-    ``velocity`` the velocity midpoint rows.
+    building it now (0 when already in this process). ``hull`` adds the interval
+    Bézier-point limit rows, ``velocity`` the velocity midpoint rows.
+
+    Across processes, the built NLP is kept in the cache folder of :mod:`planner._native`
+    (under :func:`nlp_key`; with the same checks as its compiled libraries, at most
+    :data:`_MAX_ENTRIES` NLPs and :data:`_MAX_BYTES` bytes): a later process deserializes
+    it (``origin`` "disk") instead of building it again (``origin`` "built"). A folder
+    that fails :func:`planner._native.cache_problem` is not used.
     """
     per_arm = _CACHE.setdefault(arm, {})
     key = (layout.knots, cost, terminal, hull, velocity)
     if key in per_arm:
         return per_arm[key], 0.0
     start = time.perf_counter()
-    per_arm[key] = HandNLP(arm, layout, cost, terminal, hull=hull, velocity=velocity)
-    return per_arm[key], time.perf_counter() - start
+    folder = cache_dir()
+    usable = cache_problem(folder) is None
+    nlp = None
+    if usable:
+        digest, derivatives = nlp_key(arm, layout, cost, terminal, hull=hull, velocity=velocity)
+        nlp = _load(folder, digest, layout, cost, terminal)
+    if nlp is None:
+        nlp = HandNLP(arm, layout, cost, terminal, hull=hull, velocity=velocity)
+        if usable and nlp.derivatives == derivatives:
+            _store(folder, digest, nlp)
+    per_arm[key] = nlp
+    return nlp, time.perf_counter() - start
 
 
 def interval_excess(layout: Layout, x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
