@@ -7,9 +7,13 @@ Success: position error ≤ 1e-5 m and rotation angle ≤ 1e-5 rad (checked here
 Pinocchio's FK, not by the solver) and lower ≤ q ≤ upper.
 
 Solvers:
-* ``ours`` — ``planner.ik.solve_numeric(arm, T, s, tol=1e-5, nearest=False)`` (any solution),
-* ``ours nearest`` — the same with ``nearest=True`` (the default: a KKT point of
+* ``numeric`` — ``planner.ik.solve_numeric(arm, T, s, tol=1e-5, nearest=False,
+  closed_form=False)``: the numeric solver, any solution,
+* ``numeric nearest`` — the same with ``nearest=True`` (the default: a KKT point of
   min ‖q − s‖ on the solutions),
+* ``default`` — ``solve_numeric(arm, T, s, tol=1e-5)``: what a user gets, the closed form's
+  global nearest solution on an arm that has one (the Panda: ``PandaIK.nearest``), else
+  the numeric nearest,
 * ``ik_LM`` — roboticstoolbox's C++ Levenberg–Marquardt (method "chan", 30 iterations per
   search, 100 searches, joint_limits=True) on the ETS of the same URDF (visual and collision
   elements dropped, which the kinematics do not use) to the same tip link, with
@@ -89,13 +93,19 @@ def run_arm(label: str, n_poses: int, seed: int) -> dict:
     assert fk_gap < 1e-9, f"{label}: roboticstoolbox and planner FK differ by {fk_gap:.3g}"
     assert np.allclose(ets.qlim, [arm.lower, arm.upper]), f"{label}: joint limits differ"
 
-    def ours(T, s):
+    def numeric(T, s):
         try:
-            return pl.ik.solve_numeric(arm, T, s, tol=TOL, nearest=False)
+            return pl.ik.solve_numeric(arm, T, s, tol=TOL, nearest=False, closed_form=False)
         except pl.errors.PlannerError:
             return None
 
-    def ours_nearest(T, s):
+    def numeric_nearest(T, s):
+        try:
+            return pl.ik.solve_numeric(arm, T, s, tol=TOL, closed_form=False)
+        except pl.errors.PlannerError:
+            return None
+
+    def default(T, s):
         try:
             return pl.ik.solve_numeric(arm, T, s, tol=TOL)
         except pl.errors.PlannerError:
@@ -105,7 +115,7 @@ def run_arm(label: str, n_poses: int, seed: int) -> dict:
         sol = ets.ik_LM(T, q0=s, tol=0.5 * TOL * TOL)
         return sol.q if sol.success else None
 
-    solvers = {"ours": ours, "ours nearest": ours_nearest, "ik_LM": ik_lm}
+    solvers = {"numeric": numeric, "numeric nearest": numeric_nearest, "default": default, "ik_LM": ik_lm}
     poses = rng.uniform(arm.lower, arm.upper, (n_poses, arm.n))
     seeds = rng.uniform(arm.lower, arm.upper, (n_poses, arm.n))
     for f in solvers.values():  # warm-up (compilation, caches)

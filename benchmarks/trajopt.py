@@ -26,13 +26,26 @@ Prints a Markdown report. The problem: the 7-DOF ARMAR arm, a hand-position reac
 Times are medians of ``--repeat`` wall-clock runs on whatever machine runs this (the
 report says how many cores it saw). Solver times exclude Python set-up where the solver
 reports its own; "call" times are the whole public call.
+
+``--first-call`` measures instead the first hand-cost ``min_jerk`` of a fresh process (the
+same ARMAR reach, 50 knots), each run a new Python process timed from inside (imports and
+arm apart), alternating: with the built NLP in the cache folder (deserialized), with a fresh
+folder holding only the compiled derivatives (the NLP built, then stored), the code of
+``--before PATH`` (a checkout of planner before the NLP cache, when given), and Drake's
+``KinematicTrajectoryOptimization`` first solve (its whole program built and solved, when
+``pydrake`` imports); and the second, warm, call of each process.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -266,7 +279,7 @@ def _urdf(arm) -> str:
     return "\n".join(parts)
 
 
-def bench_drake(arm, target, q_goal, repeat):
+def bench_drake(arm, target, q_goal, repeat, *, bounds=("acceleration", "jerk")):
     try:
         from pydrake.all import (
             KinematicTrajectoryOptimization,
@@ -290,7 +303,7 @@ def bench_drake(arm, target, q_goal, repeat):
     n = arm.n
     v_max, a_max, j_max = np.full(n, 2.0), np.full(n, 10.0), np.full(n, 100.0)
     rows = []
-    for label in ("acceleration", "jerk"):
+    for label in bounds:
         times, ok, err = [], True, 0.0
         for _ in range(repeat):
             start = time.perf_counter()
@@ -405,12 +418,131 @@ def bench_ruckig(arm, q_goal, knots, repeat):
     ]
 
 
+#: A fresh process: import planner, then the first and the second hand-cost min_jerk (JSON out).
+_FIRST_CALL = """
+import json, time
+start = time.perf_counter()
+import numpy as np
+import planner as pl
+from planner.trajopt import min_jerk
+imported = time.perf_counter() - start
+arm = pl.robots.armar7()
+q0 = np.array([0.2, 0.3, -0.5, 1.2, 1.0, 0.1, 0.0])
+target = arm.position(q0) + np.array([0.08, -0.05, 0.06])
+calls = []
+for _ in range(2):
+    start = time.perf_counter()
+    opt = min_jerk(arm, q0, target=target, duration=1.0, knots=50, cost="hand")
+    calls.append((time.perf_counter() - start, opt.info["build_time"], opt.info["solve_time"]))
+print(json.dumps({"import": imported, "calls": calls, "hand_jerk": opt.info["hand_jerk"],
+                  "derivatives": opt.info["derivatives"], "package": pl.__file__}))
+"""
+
+#: A fresh process: Drake's KinematicTrajectoryOptimization of the same reach, solved twice.
+_DRAKE_FIRST = """
+import json, sys, time
+start = time.perf_counter()
+import numpy as np
+sys.path.insert(0, {here!r})
+import trajopt as bench
+import planner as pl
+imported = time.perf_counter() - start
+arm = pl.robots.armar7()
+target = arm.position(bench.Q0) + bench.DX
+q_goal = pl.ik.solve_numeric(arm, target, bench.Q0)
+calls = []
+for _ in range(2):
+    start = time.perf_counter()
+    bench.bench_drake(arm, target, q_goal, 1, bounds=("jerk",))
+    calls.append((time.perf_counter() - start, 0.0, 0.0))
+print(json.dumps({{"import": imported, "calls": calls}}))
+"""
+
+
+def _child(code: str, env: dict, cwd: str) -> dict:
+    """Run ``code`` in a fresh Python (from ``cwd``: not the checkout's folder, whose planner would win)."""
+    done = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=900, cwd=cwd
+    )
+    if done.returncode != 0:
+        raise RuntimeError(done.stderr)
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def bench_first_call(repeat: int, before: str | None) -> list:
+    """First and second hand-cost min_jerk of fresh processes (see the module docstring)."""
+    from planner.trajopt.nlp import hand_nlp
+    from planner.trajopt.transcription import Layout
+
+    arm = pl.robots.armar7()
+    nlp, _ = hand_nlp(arm, Layout(arm.n, 50), "hand", "position")  # the entry (and library) exist
+    libraries = getattr(nlp, "libraries", [])
+    here = os.path.dirname(os.path.abspath(__file__))
+    base = dict(os.environ)
+    root = os.path.dirname(here)
+    base["PYTHONPATH"] = os.pathsep.join(filter(None, [root, base.get("PYTHONPATH")]))
+    cases = {"NLP cache hit (deserialized)": None, "NLP cache miss (built, then stored)": "fresh"}
+    if before:
+        cases["before the NLP cache (--before)"] = "before"
+    if _has_drake():
+        cases["Drake KinematicTrajectoryOptimization (jerk bounds)"] = "drake"
+    results: dict = {name: [] for name in cases}
+    for _ in range(repeat):
+        for name, kind in cases.items():
+            env = dict(base)
+            with tempfile.TemporaryDirectory() as fresh:
+                if kind == "fresh":
+                    os.chmod(fresh, 0o700)
+                    for library in libraries:
+                        for path in (library, library + ".sha256"):
+                            shutil.copy2(path, os.path.join(fresh, os.path.basename(path)))
+                    env["PLANNER_CACHE_DIR"] = fresh
+                elif kind == "before":
+                    env["PYTHONPATH"] = os.pathsep.join(filter(None, [before, os.environ.get("PYTHONPATH")]))
+                code = _DRAKE_FIRST.format(here=here) if kind == "drake" else _FIRST_CALL
+                results[name].append(_child(code, env, fresh))
+    rows = []
+    for name, runs in results.items():
+        first = [r["calls"][0][0] for r in runs]
+        second = [r["calls"][1][0] for r in runs]
+        build = [r["calls"][0][1] for r in runs]
+        note = f"{len(runs)} processes; import {1e3 * _median([r['import'] for r in runs]):.0f} ms"
+        if "package" in runs[0]:
+            note += f", planner from {os.path.dirname(os.path.dirname(runs[0]['package']))}"
+        if "hand_jerk" in runs[0]:
+            note += f", hand jerk {runs[0]['hand_jerk']:.4g} m²/s⁵, {runs[0]['derivatives']} derivatives"
+            note += f", of the first call: build/load {1e3 * _median(build):.0f} ms"
+        times = (f"{1e3 * _median(first):.0f}", f"{1e3 * _median(second):.0f}")
+        rows.append((f"first call: {name}", *times, note))
+    return rows
+
+
+def _has_drake() -> bool:
+    try:
+        import pydrake.all  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--knots", type=int, default=50)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--first-call", action="store_true", help="the first-call benchmark only")
+    parser.add_argument("--before", help="with --first-call: a checkout of planner before the NLP cache")
     args = parser.parse_args(argv)
+    if args.first_call:
+        load = os.getloadavg()[0]
+        rows = bench_first_call(args.repeat, args.before)
+        print("| what | first call [ms] | second call [ms] | notes |")
+        print("|---|---:|---:|---|")
+        for row in rows:
+            print("| " + " | ".join(row) + " |")
+        end = os.getloadavg()[0]
+        print(f"\nload average {load:.1f} at the start, {end:.1f} at the end; {os.cpu_count()} cores")
+        return
     rng = np.random.default_rng(args.seed)
     arm = pl.robots.armar7()
     target = arm.position(Q0) + DX

@@ -430,17 +430,13 @@ class HandNLP:
         self._options: dict | None = options
         self.solver = _nlpsol(self._problem, options)
         self._warm_solver: Any = None
-        self._pending: Any = None  # the deserializer that still holds the warm solver (cached NLPs)
         self.origin = "built"  # or "disk": loaded from the cache folder (hand_nlp)
 
     def _warm(self):
-        """Return the IPOPT solver with the warm-start options (built, or unpacked, at first use)."""
+        """Return the IPOPT solver with the warm-start options (built at first use; unpacked with a copy)."""
         if self._warm_solver is None:
-            if self._pending is not None:
-                self._warm_solver, self._pending = self._pending.unpack(), None
-            else:
-                assert self._problem is not None and self._options is not None  # built here, not unpacked
-                self._warm_solver = _nlpsol(self._problem, {**self._options, **_WARM})
+            assert self._problem is not None and self._options is not None  # built here: a copy has it
+            self._warm_solver = _nlpsol(self._problem, {**self._options, **_WARM})
         return self._warm_solver
 
     def _functions(self) -> dict:
@@ -451,8 +447,8 @@ class HandNLP:
     def packed(self) -> str:
         """Serialize the NLP: its functions, the row bounds, then the warm solver (CasADi text).
 
-        One CasADi serializer, so the solvers' shared parts are written once; the warm
-        solver comes last and is unpacked only when a warm start asks for it.
+        One CasADi serializer, so the solvers' shared parts are written once (the warm
+        solver adds its options only).
         """
         import casadi as ca
 
@@ -498,7 +494,7 @@ class HandNLP:
         self.derivatives = manifest["derivatives"]
         self.libraries = [path for path, _ in manifest["libraries"]]
         self._problem, self._options = None, None
-        self._warm_solver, self._pending = None, stream
+        self._warm_solver = stream.unpack()  # shares all but its options with the solver: ~free
         self.origin = "disk"
         return self
 
