@@ -19,10 +19,14 @@ phases (:mod:`planner.ik.numeric_lm`, compiled C with a NumPy reference):
    ranges of at least 2π, where every solution wraps into the limits, that search comes
    first);
 2. **nearest** (optional, ``nearest=True``) — a descent along the solutions toward q0:
-   each step is the linearized eq. 5 over the joints not held at a limit,
-   δ = argmin ½‖q + δ − q0‖² s.t. J δ = e, clipped into the limits and a trust radius,
-   followed by Gauss–Newton restoration onto K(q) = target; a step is kept when the
-   restored point is a solution nearer to q0. It stops at a KKT point of eq. 5.
+   each step is the linearized eq. 5 over the joints not held at a limit with a secant
+   (Barzilai–Borwein) estimate β of the curvature along the solutions,
+   δ = argmin (q − q0)ᵀδ + ½β‖δ‖² s.t. J δ = e, clipped into the limits and a trust
+   radius, followed by Gauss–Newton restoration onto K(q) = target; a step is kept when
+   the restored point is a solution nearer to q0. It stops at a KKT point of eq. 5.
+
+With the compiled kernels, all the starts of both rounds and the nearest phase run in C
+(one call when the first start succeeds); the restart points are the same seeded draws.
 
 The error e is the position error p_target − p(q) (m), followed for a pose target by
 the rotation error log₃(R_target R(q)ᵀ) (rad, base frame), matching the Jacobian rows

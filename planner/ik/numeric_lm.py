@@ -19,11 +19,12 @@ limits): each step solves the bound-constrained damped least-squares problem
     δ = argmin ½‖J δ − e‖² + ½ λ ‖δ‖²   s.t.   max(lower − q, −Δ) ≤ δ ≤ min(upper − q, Δ),
     λ = μ E + λ̄,   E = ½‖e‖²,
 
-exactly, by a primal active set over the n box constraints (:func:`box_lm_step`: each
-sub-problem is the augmented least-squares system [J_F; √λ I] δ_F = [e − J_A δ_A; 0],
-solved by QR). A step is kept when ‖e‖ decreases (μ ← max(μ/10, 1)), else μ ← 10 μ. The
-search stops at ‖e‖ ≤ tol, at a stall (μ > 10⁸), or when ‖e‖ has not halved for
-``patience`` iterations (at most ``REACH_CAP · patience`` in all).
+exactly, by a primal active set over the n box constraints started from the unconstrained
+minimizer clipped into the box (:func:`box_lm_step`: each sub-problem is the augmented
+least-squares system [J_F; √λ I] δ_F = [e − J_A δ_A; 0], solved by QR). A step is kept
+when ‖e‖ decreases (μ ← max(μ/10, 1)), else μ ← 10 μ. The search stops at ‖e‖ ≤ tol, at a
+stall (μ > 10⁸), or when ‖e‖ has not halved for ``patience`` iterations (at most
+``REACH_CAP · patience`` in all).
 
 **Nearest** (eq. 5 of Hersch & Billard, min ½‖q − q_ref‖² on the solutions): from a
 solution q, the step δ = argmin dᵀδ + ½β‖δ‖² s.t. J_F δ_F = e over the joints F not held
