@@ -79,3 +79,49 @@ def test_a_symbolic_link_as_folder_is_not_used(source, tmp_path):
 def test_compiling_can_be_turned_off(source, monkeypatch):
     monkeypatch.setenv("PLANNER_COMPILE", "0")
     assert _build(source) is None
+
+
+# -- data files (the serialized NLPs): store_checked / read_checked / trusted_library --
+
+
+def test_a_stored_data_file_is_owner_only_and_read_back_only_when_it_matches_its_record(tmp_path):
+    import hashlib
+
+    path = str(tmp_path / "entry.bin")
+    data = b"\x00serialized\xffbytes" * 100
+    _native.store_checked(path, data)
+    assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
+    with open(path + ".sha256") as fh:
+        assert fh.read().strip() == hashlib.sha256(data).hexdigest()
+    assert _native.read_checked(path) == data
+    assert _native.read_checked(path, digest=hashlib.sha256(data).hexdigest()) == data
+    assert _native.read_checked(path, digest="0" * 64) is None  # not the content a manifest names
+    with open(path, "r+b") as fh:
+        fh.write(b"X")
+    assert _native.read_checked(path) is None
+    _native.store_checked(path, data)
+    os.remove(path + ".sha256")
+    assert _native.read_checked(path) is None
+    assert _native.read_checked(str(tmp_path / "missing.bin")) is None
+
+
+@pytest.mark.skipif(not hasattr(os, "getuid"), reason="POSIX permissions")
+def test_a_data_file_writable_by_others_or_behind_a_link_is_not_read(tmp_path):
+    path = str(tmp_path / "entry.bin")
+    _native.store_checked(path, b"content")
+    link = str(tmp_path / "link.bin")
+    os.symlink(path, link)
+    shutil.copy(path + ".sha256", link + ".sha256")
+    assert _native.read_checked(link) is None
+    os.chmod(path, 0o622)
+    assert _native.read_checked(path) is None
+
+
+def test_a_library_is_trusted_only_with_its_record_and_the_named_content(source):
+    library = _build(source)
+    digest = _native.file_digest(library)
+    assert _native.trusted_library(library) and _native.trusted_library(library, digest)
+    assert not _native.trusted_library(library, "0" * 64)
+    with open(library, "ab") as fh:
+        fh.write(b"tampered")
+    assert not _native.trusted_library(library)
