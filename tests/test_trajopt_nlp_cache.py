@@ -284,3 +284,18 @@ def test_min_jerk_results_do_not_depend_on_the_cache(folder):
     runs.append(min_jerk(pl.robots.hoap2(), Q0, target=TARGET, duration=1.0, knots=6, cost="hand").q)
     for q in runs[1:]:
         np.testing.assert_allclose(q, runs[0], rtol=0, atol=1e-12)
+
+
+def test_a_serialization_left_without_its_manifest_is_removed_once_old(folder):
+    _build(pl.robots.hoap2(), 5)
+    (manifest,) = _entries(folder)
+    (blob,) = glob.glob(os.path.join(folder, "nlp-*.casadi"))
+    os.remove(manifest)  # as if the write had stopped between the serialization and its manifest
+    os.remove(manifest + ".sha256")
+    _build(pl.robots.hoap2(), 6)
+    assert os.path.exists(blob)  # young: maybe another process is still writing its manifest
+    for path in (blob, blob + ".sha256"):
+        os.utime(path, (1.0, 1.0))
+    _build(pl.robots.hoap2(), 7)
+    assert not os.path.exists(blob) and not os.path.exists(blob + ".sha256")
+    assert len(_entries(folder)) == 2

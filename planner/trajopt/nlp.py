@@ -715,14 +715,23 @@ def _store(folder: str, key: str, nlp: HandNLP) -> None:
 
 
 def _evict(folder: str) -> None:
-    """Remove the least recently used cached NLPs beyond _MAX_ENTRIES or _MAX_BYTES."""
-    entries = []
+    """Remove the least recently used cached NLPs beyond _MAX_ENTRIES or _MAX_BYTES.
+
+    Also a serialization without its manifest (a write that stopped between the two) once it
+    is an hour old (a younger one may be a concurrent write's).
+    """
+    entries, named = [], set()
     for manifest in glob.glob(os.path.join(folder, "nlp-*.json")):
         key = os.path.basename(manifest)[4:-5]
         files = [manifest, manifest + ".sha256"]
         files += glob.glob(os.path.join(folder, f"nlp-{key}-*.casadi*"))
+        named.update(files)
         with contextlib.suppress(OSError):
             entries.append((os.stat(manifest).st_mtime, sum(os.path.getsize(f) for f in files), files))
+    for orphan in set(glob.glob(os.path.join(folder, "nlp-*.casadi*"))) - named:
+        with contextlib.suppress(OSError):
+            if time.time() - os.stat(orphan).st_mtime > 3600.0:
+                os.remove(orphan)
     entries.sort(reverse=True)  # the most recently used first
     kept = total = 0
     for _, size, files in entries:
