@@ -33,7 +33,8 @@ arm apart), alternating: with the built NLP in the cache folder (deserialized), 
 folder holding only the compiled derivatives (the NLP built, then stored), the code of
 ``--before PATH`` (a checkout of planner before the NLP cache, when given), and Drake's
 ``KinematicTrajectoryOptimization`` first solve (its whole program built and solved, when
-``pydrake`` imports); and the second, warm, call of each process.
+``pydrake`` imports); and the second, warm, call of each process. Wall-clock medians, with
+the processes' CPU time (``time.process_time``, less inflated on a shared machine) beside.
 """
 
 from __future__ import annotations
@@ -431,9 +432,9 @@ q0 = np.array([0.2, 0.3, -0.5, 1.2, 1.0, 0.1, 0.0])
 target = arm.position(q0) + np.array([0.08, -0.05, 0.06])
 calls = []
 for _ in range(2):
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     opt = min_jerk(arm, q0, target=target, duration=1.0, knots=50, cost="hand")
-    calls.append((time.perf_counter() - start, opt.info["build_time"], opt.info["solve_time"]))
+    calls.append((time.perf_counter() - start, opt.info["build_time"], time.process_time() - cpu))
 print(json.dumps({"import": imported, "calls": calls, "hand_jerk": opt.info["hand_jerk"],
                   "derivatives": opt.info["derivatives"], "package": pl.__file__}))
 """
@@ -452,9 +453,9 @@ target = arm.position(bench.Q0) + bench.DX
 q_goal = pl.ik.solve_numeric(arm, target, bench.Q0)
 calls = []
 for _ in range(2):
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     bench.bench_drake(arm, target, q_goal, 1, bounds=("jerk",))
-    calls.append((time.perf_counter() - start, 0.0, 0.0))
+    calls.append((time.perf_counter() - start, 0.0, time.process_time() - cpu))
 print(json.dumps({{"import": imported, "calls": calls}}))
 """
 
@@ -506,7 +507,9 @@ def bench_first_call(repeat: int, before: str | None) -> list:
         first = [r["calls"][0][0] for r in runs]
         second = [r["calls"][1][0] for r in runs]
         build = [r["calls"][0][1] for r in runs]
-        note = f"{len(runs)} processes; import {1e3 * _median([r['import'] for r in runs]):.0f} ms"
+        cpu = [1e3 * _median([r["calls"][i][2] for r in runs]) for i in (0, 1)]
+        note = f"{len(runs)} processes; CPU time {cpu[0]:.0f} / {cpu[1]:.0f} ms"
+        note += f"; import {1e3 * _median([r['import'] for r in runs]):.0f} ms"
         if "package" in runs[0]:
             note += f", planner from {os.path.dirname(os.path.dirname(runs[0]['package']))}"
         if "hand_jerk" in runs[0]:
