@@ -39,6 +39,7 @@ point, δ_F = 0, is the stationarity d_F ∈ range(J_Fᵀ) of eq. 5 (a KKT point
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import threading
@@ -150,8 +151,9 @@ def restart_blocks(chain: Chain, seed: int, restarts: int):
         table = rng.uniform(chain.lower, chain.upper, (first, chain.n))
         table.flags.writeable = False
         if key is not None:
-            if len(chain.restarts) >= _RESTART_TABLES:
-                chain.restarts.pop(next(iter(chain.restarts)))
+            if len(chain.restarts) >= _RESTART_TABLES:  # the oldest goes (another thread may be first)
+                with contextlib.suppress(StopIteration, RuntimeError):
+                    chain.restarts.pop(next(iter(chain.restarts)), None)
             chain.restarts[key] = table
     yield table
     left = restarts - first
