@@ -755,7 +755,8 @@ def hand_nlp(
     (under :func:`nlp_key`; with the same checks as its compiled libraries, at most
     :data:`_MAX_ENTRIES` NLPs and :data:`_MAX_BYTES` bytes): a later process deserializes
     it (``origin`` "disk") instead of building it again (``origin`` "built"). A folder
-    that fails :func:`planner._native.cache_problem` is not used.
+    that fails :func:`planner._native.cache_problem` is not used. With ``PLANNER_COMPILE=0``
+    (interpreted derivatives: nothing is compiled) the NLP is kept too, under its own key.
     """
     per_arm = _CACHE.setdefault(arm, {})
     key = (layout.knots, cost, terminal, hull, velocity)
