@@ -77,7 +77,7 @@ from planner._silence import silenced
 from planner.errors import InfeasibleProblem, NotConverged
 from planner.trajopt.transcription import Layout, cubic_range, quadratic_range
 
-__all__ = ["HandNLP", "hand_nlp", "interval_excess", "velocity_excess"]
+__all__ = ["HandNLP", "hand_nlp", "interval_excess", "nlp_key", "velocity_excess"]
 
 _IPOPT = {
     "print_time": False,
@@ -474,7 +474,7 @@ class HandNLP:
         }
 
     @classmethod
-    def unpacked(cls, layout: Layout, cost: str, terminal: str, blob: str, manifest: dict) -> HandNLP:
+    def unpacked(cls, layout: Layout, cost: str, terminal: str, *, blob: str, manifest: dict) -> HandNLP:
         """Restore the NLP of :meth:`packed` and :meth:`manifest`, without building anything.
 
         Raises RuntimeError (CasADi's) on a malformed serialization.
@@ -684,7 +684,7 @@ def _load(folder: str, key: str, layout: Layout, cost: str, terminal: str) -> Ha
         blob = read_checked(os.path.join(folder, blob_name), digest=blob_digest)
         if blob is None:
             return None
-        nlp = HandNLP.unpacked(layout, cost, terminal, blob.decode("ascii"), manifest)
+        nlp = HandNLP.unpacked(layout, cost, terminal, blob=blob.decode("ascii"), manifest=manifest)
     except (ValueError, KeyError, TypeError, RuntimeError, UnicodeDecodeError):
         return None
     with contextlib.suppress(OSError):
