@@ -402,6 +402,7 @@ class HandNLP:
         x = ca.veccat(Q, V, A, U)
         G = ca.veccat(*g)
         options = dict(_IPOPT)
+        self.libraries: list[str] = []  # the compiled libraries the functions call
         if cost == "hand":
             interval_cost, interval_hess = _interval_functions(arm)
             Y = ca.vertcat(Q[:, :-1], V[:, :-1], A[:, :-1], U)
@@ -439,10 +440,11 @@ class HandNLP:
             self._warm_solver = _nlpsol(self._problem, {**self._options, **_WARM})
         return self._warm_solver
 
+    _FUNCTIONS = ("solver", "oracle", "hand_cost", "hess_lag")  # the attributes a cached copy restores
+
     def _functions(self) -> dict:
         """Return the CasADi functions of the NLP by attribute name (those a cached copy restores)."""
-        names = ("solver", "oracle", "hand_cost", "hess_lag")
-        return {name: getattr(self, name) for name in names if hasattr(self, name)}
+        return {name: getattr(self, name) for name in self._FUNCTIONS if hasattr(self, name)}
 
     def packed(self) -> str:
         """Serialize the NLP: its functions, the row bounds, then the warm solver (CasADi text).
@@ -469,7 +471,7 @@ class HandNLP:
         return {
             "functions": list(self._functions()),
             "derivatives": self.derivatives,
-            "libraries": [[path, file_digest(path)] for path in getattr(self, "libraries", [])],
+            "libraries": [[path, file_digest(path)] for path in self.libraries],
             **rows,
         }
 
@@ -477,12 +479,15 @@ class HandNLP:
     def unpacked(cls, layout: Layout, cost: str, terminal: str, *, blob: str, manifest: dict) -> HandNLP:
         """Restore the NLP of :meth:`packed` and :meth:`manifest`, without building anything.
 
-        Raises RuntimeError (CasADi's) on a malformed serialization.
+        Raises RuntimeError (CasADi's) on a malformed serialization, ValueError on a manifest
+        naming other functions.
         """
         import casadi as ca
 
         self = cls.__new__(cls)
         self.layout, self.cost, self.terminal = layout, cost, terminal
+        if not set(manifest["functions"]) <= set(cls._FUNCTIONS):
+            raise ValueError(f"unknown functions in a cached NLP: {manifest['functions']}")
         stream = ca.StringDeserializer(blob)
         for name in manifest["functions"]:
             setattr(self, name, stream.unpack())
