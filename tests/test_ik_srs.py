@@ -413,17 +413,29 @@ def test_family_at_the_opposite_alignment():
         assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(fam - q_ref, axis=1).min() + 1e-9
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known gap: within ~1e-5 rad of the stretched elbow the closed form's joint angles carry "
-    "errors ~1e-16/|θ4| (3e-10 here), above the 1e-10 limit tolerance, so a configuration with "
-    "joints exactly at their limits is not found at its own arm angle",
-)
-def test_near_stretched_elbow_at_limits(iiwa_nominal):
+@pytest.mark.parametrize("native", [True, False])
+@pytest.mark.parametrize("q4", [6.25e-6, 1e-7, -3e-9, 0.0])
+def test_near_stretched_elbow_at_limits(iiwa_nominal, q4, native):
+    """Six joints on their limits, the elbow within 1e-5 rad of stretched (was a strict xfail).
+
+    There the pose fixes θ4 only to ~1e-16/|θ4| and every other joint moves with it, so the
+    closed form's angles came out ~3e-10 outside the limits the configuration sits on, and
+    the configuration was not found at its own arm angle. The limits are now widened by the
+    pose's τ and the clipped answers polished: solve at the arm angle holds a row reproducing
+    the pose within the limits, the intervals hold the arm angle, nearest returns q itself.
+    """
     arm = iiwa_nominal
-    ik = SrsIK(arm)
+    ik = SrsIK(arm) if native else python_twin(arm)
     q = arm.lower.copy()
-    q[3], q[5] = 6.25e-6, arm.upper[5]
+    q[3], q[5] = q4, arm.upper[5]
     T = arm.fk(q)
     psi, _ = ik.arm_angle(q)
-    assert len(ik.solve(T, psi))
+    rows = ik.solve(T, psi)
+    assert len(rows)
+    for r in rows:
+        assert pose_error(arm, r, T) <= 1e-9 and in_limits(arm, r)
+    assert np.abs(rows - q).max(axis=1).min() <= 1e-6
+    assert any(lo - 1e-9 <= psi <= hi + 1e-9 for lo, hi in ik.intervals(T))
+    qn = ik.nearest(T, q)
+    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    assert np.linalg.norm(qn - q) <= 1e-8

@@ -44,8 +44,15 @@ BRANCHES = tuple((g2, g4, g6) for g4 in (1, -1) for g2 in (1, -1) for g6 in (1, 
 _G2 = np.array([b[0] for b in BRANCHES], dtype=float)
 _G6 = np.array([b[2] for b in BRANCHES], dtype=float)
 _I4 = np.array([0 if b[1] == 1 else 1 for b in BRANCHES])
-_REACH_TOL = 1e-12  # relative: |K/ρ4| ≤ 1 + this is within reach (clamped)
+_REACH_TOL = 1e-12  # relative: |K/ρ4| ≤ 1 + this is within reach (clamped), at least
 _STRETCH_SNAP = 1e-14  # 1 − |K/ρ4| below this: the elbow exactly stretched or folded
+_REACH_ULPS = 16.0  # the rounding of K/ρ4 from a pose, in ulp of 1
+_SLACK_GAIN = 4.0  # the limits' widening τ near the stretched elbow, in units of θ4's uncertainty
+_MISFIT_GAIN = 10.0  # near aligned axes the outer angles' slack grows by this times the misfit / σ
+_MISFIT_CAP = 1e-2  # rad: ... up to this
+TAU_MARGIN = 1.05  # the test and the wrap cut allow this times τ (the roots sit at τ): C and NumPy
+# compute τ from the ill-conditioned sin θ4 and may differ by ~1 % of it
+_LIMIT_TOL = 1e-10  # rad: a joint this close outside its limit counts as within (intervals.LIMIT_TOL)
 _ALIGNED = 1e-3  # |sin(θ2 − φ)| below this: the outer angles as in ArmAngleForm._near_aligned
 
 
@@ -85,7 +92,8 @@ class PoseSetup:
     Attributes
     ----------
     exists : (N,) bool
-        The elbow equation has a root (the wrist is within reach).
+        The elbow equation has a root (the wrist is within reach, up to the arm's reach
+        margin: |K/ρ4| ≤ 1 + ``ArmAngleForm.reach_tol``).
     theta4 : (N, 2)
         θ4 [rad], not wrapped.
     values : (N, 2, 10, 3)
@@ -94,6 +102,8 @@ class PoseSetup:
         (A, B, C) of R03(ψ) and R47(ψ).
     reach : (N,)
         K/ρ4 of the elbow equation (|·| ≤ 1 within reach; ±1: the elbow stretched or folded).
+    tau : (N,)
+        τ [rad]: how far the limits are widened for this pose (see ``ArmAngleForm.setup``).
     """
 
     exists: np.ndarray
@@ -102,6 +112,7 @@ class PoseSetup:
     shoulder: np.ndarray
     wrist: np.ndarray
     reach: np.ndarray
+    tau: np.ndarray
 
 
 class ArmAngleForm:
@@ -120,6 +131,16 @@ class ArmAngleForm:
         self._K0 = float(0.5 * (p @ p + r @ r) - (r @ w4) * (w4 @ p))
         self._rho4 = math.hypot(self._A4, self._B4)
         self._delta4 = math.atan2(self._B4, self._A4)
+        # |W − S| within the reach margin ε outside [lo, hi] is within reach (clamped):
+        # K/ρ4 = (K0 − |W − S|²/2)/ρ4 is then within 1 + (2 hi ε + ε²)/(2 ρ4) of ±1
+        eps, hi = params.reach_margin, math.sqrt(2.0 * (self._K0 + self._rho4))
+        self.reach_tol = max(_REACH_TOL, (2.0 * hi * eps + eps * eps) / (2.0 * self._rho4))
+        # how well a pose fixes K/ρ4: its rounding, and the axes' misfit (2 Σ r_j of the margin)
+        gap = 2.0 * float(params.gaps.sum())
+        self.reach_unc = _REACH_ULPS * float(np.spacing(1.0))
+        self.reach_unc += (2.0 * hi * gap + gap * gap) / (2.0 * self._rho4)
+        # an arm SRS only to its misfit: near aligned axes its outer angles are off ~ misfit / σ
+        self.misfit_slack = _MISFIT_GAIN * params.misfit
         self.phi = np.empty(2)
         lefts, rights = [], []
         for t, (a, b, c) in enumerate((om[0:3], om[4:7])):
@@ -133,14 +154,25 @@ class ArmAngleForm:
 
     # -- per pose ---------------------------------------------------------------------
     def setup(self, Ts: np.ndarray) -> PoseSetup:
-        """Compute the ψ-independent part of the closed form for poses Ts (N, 4, 4)."""
+        """Compute the ψ-independent part of the closed form for poses Ts (N, 4, 4).
+
+        Near the stretched (folded) elbow the pose fixes θ4 only to δ4 = u / max(|sin θ4'|,
+        √(2u)) (θ4' = θ4 − δ4, u = ``reach_unc`` the uncertainty of K/ρ4: acos' slope is
+        1/|sin|; plus min(max(4 s0 − |sin θ4'|, 0), 2 s0), s0 = √(2e-14), for θ4 snapped
+        onto the stretched elbow where |sin θ4'| ≤ s0), and
+        every other joint moves with θ4 by about as much to keep the pose. A joint sitting
+        on its limit may then come out up to that far outside: the pose's limits are widened
+        by τ = 4 δ4 (negligible, ~1e-14 rad, away from the stretched elbow), every answer is
+        clipped into the true limits, and an answer that then misses its pose is polished
+        onto it (:class:`planner.ik.polish.Polisher`).
+        """
         G = Ts @ self.Minv
         GR = G[:, :3, :3]
         W = GR @ self.W0 + G[:, :3, 3]
         w = W - self.S
         d2 = (w * w).sum(-1)
         reach = (self._K0 - 0.5 * d2) / self._rho4
-        exists = np.abs(reach) <= 1.0 + _REACH_TOL
+        exists = np.abs(reach) <= 1.0 + self.reach_tol
         half = np.arccos(np.clip(reach, -1.0, 1.0))
         # within rounding of the stretched (folded) elbow the double root is ill-conditioned
         # (acos' error ~ √ε ≈ 1e-8 rad), while θ4 = δ4 (δ4 + π) reproduces the pose to ~1e-15:
@@ -166,7 +198,14 @@ class ArmAngleForm:
         vs = np.einsum("ki,nexij,kj->nekx", L[:5], shoulder, Rt[:5])
         vw = np.einsum("ki,nexij,kj->nekx", L[5:], wrist, Rt[5:])
         values = np.concatenate([vs, vw], 2)
-        return PoseSetup(exists, theta4, values, shoulder, wrist, reach)
+        u = self.reach_unc
+        sin4 = np.sqrt(np.maximum(1.0 - np.clip(reach, -1.0, 1.0) ** 2, 0.0))
+        # θ4 taken stretched (snapped) is off by up to sin4 ≤ s0: allowed for by a plateau
+        # (flat where sin4, ~√ of rounding, is itself uncertain), continuous in sin4
+        s0 = math.sqrt(2.0 * _STRETCH_SNAP)
+        snap = np.clip(4.0 * s0 - sin4, 0.0, 2.0 * s0)
+        tau = _SLACK_GAIN * (u / np.maximum(sin4, math.sqrt(2.0 * u)) + snap)
+        return PoseSetup(exists, theta4, values, shoulder, wrist, reach, tau)
 
     def _reference(self, v4: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Return the reference shoulder rotation R03° at θ3 = 0.
@@ -190,11 +229,30 @@ class ArmAngleForm:
         return R0
 
     # -- per arm angle ----------------------------------------------------------------
+    def within(self, ps: PoseSetup, q: np.ndarray, *, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        """Return which rows of q (N, ..., 7) (joint angles of the N poses of ``ps``) count as in limits.
+
+        A joint counts as within when it is within LIMIT_TOL + 1.05 τ of its limits (τ = the
+        pose's ``ps.tau``, :meth:`setup`); on an arm SRS only to a misfit m, the outer angles
+        of a triple within σ = |sin(θ_mid − φ)| of aligned get min(10 m / σ, 1e-2) more (they
+        are known only that well there). NaN rows are not within.
+        """
+        tol = _LIMIT_TOL + TAU_MARGIN * ps.tau
+        tol = np.broadcast_to(tol.reshape((-1,) + (1,) * (q.ndim - 1)), q.shape).copy()
+        if self.misfit_slack > 0.0:
+            for t, (i, j, k) in enumerate(((0, 1, 2), (4, 5, 6))):
+                sig = np.maximum(np.abs(np.sin(q[..., j] - self.phi[t])), 1e-300)
+                extra = np.minimum(self.misfit_slack / sig, _MISFIT_CAP)
+                tol[..., i] += extra
+                tol[..., k] += extra
+        return np.all((q >= lower - tol) & (q <= upper + tol), axis=-1)
+
     def angles(self, ps: PoseSetup, psi: np.ndarray, *, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
         """Return the joint angles of every branch at the arm angles ψ.
 
         Joint angles (N, P, 8, 7) of every branch at arm angles ψ (N, P) [rad], each
-        wrapped into [lower − 1e-10, lower − 1e-10 + 2π); NaN where the elbow has no root.
+        wrapped into [b, b + 2π), b = lower − 1e-10 − 1.05 τ (the pose's widening
+        ``ps.tau``); NaN where the elbow has no root.
         """
         s, c = np.sin(psi), np.cos(psi)
         V = ps.values  # (N, 2, 10, 3)
@@ -219,7 +277,7 @@ class ArmAngleForm:
             aligned = 1.0 - np.minimum(vb[..., u_k] ** 2, 1.0) < _ALIGNED**2
             if aligned.any():
                 self._near_aligned(ps, s, c, q, aligned, t, (first, first + 1, last), lower, upper)
-        base = lower - 1e-10
+        base = lower - 1e-10 - TAU_MARGIN * ps.tau[:, None, None, None]
         q = base + np.mod(q - base, 2.0 * math.pi)
         q[~ps.exists] = np.nan
         return q
@@ -228,8 +286,9 @@ class ArmAngleForm:
         """Fix the outer angles of nearly aligned triples onto their limits, in place.
 
         Where a triple's outer axes are nearly aligned (mask (N, P, 8); |sin(θ_mid − φ)| = σ
-        < 1e-3) its outer angles are known only to ~1e-14/σ each, their combination exactly:
-        the first angle is moved onto its limit when within 1e-13/σ outside it, and the last
+        < 1e-3) its outer angles are known only to ~1e-14/σ each (on an arm SRS only to a
+        misfit m, to ~m/σ), their combination exactly: the first angle is moved onto its
+        limit when within (1e-13 + τ + 10 m)/σ outside it, and the last
         is solved from R(c, θ_last) = (R(a, θ_first) R(b, θ_mid))ᵀ R; then the same the other
         way round for the last angle. In place.
         """
@@ -239,16 +298,17 @@ class ArmAngleForm:
         X = (ps.shoulder if t == 0 else ps.wrist)[n_, _I4[br]]  # (M, 3, 3, 3)
         R = X[:, 0] * s[n_, p_, None, None] + X[:, 1] * c[n_, p_, None, None] + X[:, 2]
         sig = np.maximum(np.abs(np.sin(q[n_, p_, br, j] - self.phi[t])), 1e-300)
-        slack = 1e-13 / sig
+        tau = ps.tau[n_]
+        slack = (1e-13 + tau + self.misfit_slack) / sig
         th = q[n_, p_, br]
-        base = lower - 1e-10
+        base = lower - 1e-10 - TAU_MARGIN * tau[:, None]
         th = _below_lower(base + np.mod(th - base, 2.0 * math.pi), lower, slack[:, None])
         near_i = (lower[i] - slack <= th[:, i]) & (th[:, i] <= upper[i] + slack)
         first = np.where(near_i, np.clip(th[:, i], lower[i], upper[i]), th[:, i])
         m = np.cross(b, cc)
         Rr = np.swapaxes(rotation(a, first) @ rotation(b, th[:, j]), -1, -2) @ R
         last = np.arctan2(np.cross(m, Rr @ m) @ cc, (Rr @ m) @ m)
-        last = _below_lower(base[k] + np.mod(last - base[k], 2.0 * math.pi), lower[k], slack)
+        last = _below_lower(base[:, k] + np.mod(last - base[:, k], 2.0 * math.pi), lower[k], slack)
         near = (last >= lower[k] - slack) & (last <= upper[k] + slack)
         out = (last < lower[k]) | (last > upper[k])
         fix = near & out

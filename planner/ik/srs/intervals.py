@@ -17,6 +17,11 @@ the root itself (an isolated feasible root is a zero-width interval). The interv
 branch are the maximal chains of feasible cells and roots. Joint angles are wrapped into
 [lo − 1e-10, lo − 1e-10 + 2π) (the wrap cut is the root θ = lo). An interval that
 crosses ψ = ±π is reported as two, one ending at π and one starting at −π.
+
+Near the stretched elbow, where the pose fixes θ4 (and with it the other joints) only to
+δ4 (``ArmAngleForm.setup``), the limits of the pose are widened by its τ = ``ps.tau``
+(lo − τ, hi + τ for the roots, the wrap cut and the test): a joint on its limit is not
+lost to θ4's uncertainty. Away from there τ ≈ 1e-14 rad.
 """
 
 from __future__ import annotations
@@ -74,11 +79,12 @@ def feasible_cells(form, ps, lower: np.ndarray, upper: np.ndarray):
     Returns
     -------
     points : (P,) sorted cut points, −π and π included
-    at_points : (P, 8) bool, every joint within its limits (± LIMIT_TOL) at the point
+    at_points : (P, 8) bool, every joint within its limits (± LIMIT_TOL + τ) at the point
     in_cells : (P − 1, 8) bool, the same at the middle of each cell
     angles : (P, 8, 7) the joint angles at the points
     """
-    roots = [limit_roots(ps.values[0, i4], form.phi, lower, upper) for i4 in (0, 1)]
+    tau = float(ps.tau[0])
+    roots = [limit_roots(ps.values[0, i4], form.phi, lower - tau, upper + tau) for i4 in (0, 1)]
     pts = np.concatenate([np.concatenate(roots), [-math.pi, math.pi]])
     pts = np.unique(pts[np.isfinite(pts)])
     keep = np.concatenate([[True], np.diff(pts) > 1e-15])
@@ -86,7 +92,7 @@ def feasible_cells(form, ps, lower: np.ndarray, upper: np.ndarray):
     pts[-1] = math.pi
     mids = 0.5 * (pts[:-1] + pts[1:])
     q = form.angles(ps, np.concatenate([pts, mids])[None], lower=lower, upper=upper)[0]
-    ok = np.all((q >= lower - LIMIT_TOL) & (q <= upper + LIMIT_TOL), axis=-1)  # NaN → False
+    ok = form.within(ps, q[None], lower=lower, upper=upper)[0]  # NaN → False
     P = pts.size
     return pts, ok[:P], ok[P:], q[:P]
 

@@ -62,7 +62,8 @@ def arm_block(form, params, tol: tuple[float, float, float]) -> np.ndarray:
 
     The C ``Arm`` block (field order of ``srs_search.c``): shoulder, wrist, M⁻¹, the elbow
     equation, φ, the value-triple vectors, axes, limits, the model's placements and tip,
-    ``tol`` = (fk_tol, gain_p, gain_r) and the search constants of :mod:`search`.
+    ``tol`` = (fk_tol, gain_p, gain_r), the search constants of :mod:`search` and the
+    reach tolerance and uncertainty of the elbow equation (``form.reach_tol``, ``reach_unc``).
     """
     w4, p4, pe = form._elbow
     parts = [
@@ -86,6 +87,7 @@ def arm_block(form, params, tol: tuple[float, float, float]) -> np.ndarray:
         params.tip[:3, 3],
         tol,
         [search.GRID, search.NEWTON_ITERS, search.REFINE_GAP, search.FAMILY_GAP, search.REFINE_FLOOR],
+        [form.reach_tol, form.reach_unc, form.misfit_slack],
     ]
     return np.ascontiguousarray(np.concatenate([np.ravel(np.asarray(x, dtype=float)) for x in parts]))
 
@@ -106,7 +108,7 @@ class CompiledSrs:
         self._T = np.zeros((4, 4))
         self._q = np.zeros((8, 7))
         self._branch = np.zeros(8, dtype=np.int32)
-        self._info = np.zeros(3)
+        self._info = np.zeros(5)
         self._ref = np.zeros(7)
         self._w = np.zeros(7)
         self._cap = int(lib.srs_max_intervals())
@@ -152,6 +154,7 @@ class CompiledSrs:
 
         (code, q, branch, ψ): code 1 found (q checked), 0 no feasible interval, -1 T not
         rigid, -2 the answer fails the check, -3 no candidate within the limits.
+        :attr:`near_singular` then holds (least aligned gap, 1 − |K/ρ4|) of the pose.
         """
         self._T[...] = T
         self._ref[...] = ref
@@ -159,6 +162,11 @@ class CompiledSrs:
         lo, hi = (-np.inf, np.inf) if window is None else window
         code = self._nearest(lo, hi)
         return code, self._q[0, :7].copy(), int(self._info[0]), float(self._info[1])
+
+    @property
+    def near_singular(self) -> tuple[float, float]:
+        """(min 1 − |U| over the aligned extremes, 1 − |K/ρ4|) of the last :meth:`nearest`'s pose."""
+        return float(self._info[3]), float(self._info[4])
 
     def solve_batch(self, Ts: np.ndarray, psis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Q (N, 8, 7) (NaN where not ok), ok (N, 8) of rigid poses Ts (N, 4, 4) at ψs (N,)."""

@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from planner.ik.srs.arm_angle import rotation
+from planner.ik.srs.arm_angle import TAU_MARGIN, rotation
 from planner.ik.srs.intervals import LIMIT_TOL
 
 __all__ = ["GRID", "NEWTON_ITERS", "REFINE_GAP", "FAMILY_GAP", "REFINE_FLOOR", "samples", "nearest"]
@@ -151,11 +151,13 @@ def _root_near(N, D, x: float, psi_x: float) -> float:
     return best if gap <= 1e-3 else psi_x
 
 
-def nearest(form, ps, lower, upper, per, ref, w, *, window=None):
+def nearest(form, ps, lower, upper, per, ref, w, *, window=None, ranked: bool = False):
     """Return the in-limit candidate of least D, or None.
 
     (value, b, ψ, q) of the in-limit candidate of least D, or None (see the module);
-    ``per`` the feasible intervals per branch, ``ps`` the pose's setup (one pose).
+    ``per`` the feasible intervals per branch, ``ps`` the pose's setup (one pose). With
+    ``ranked``, every in-limit candidate instead, as such tuples sorted by D (for the
+    caller to take the first that passes its check).
     """
     lo_w, hi_w = (-math.inf, math.inf) if window is None else window
 
@@ -165,11 +167,15 @@ def nearest(form, ps, lower, upper, per, ref, w, *, window=None):
     def dist(q):
         return (w * (q - ref) ** 2).sum(-1)
 
-    best = [math.inf, -1, 0.0, None]
+    best: list = [math.inf, -1, 0.0, None]
+    tol = LIMIT_TOL + TAU_MARGIN * float(ps.tau[0])
+    every: list = []
 
     def offer(b, psi, q):
         d = float(dist(q))
-        ok = np.all((q >= lower - LIMIT_TOL) & (q <= upper + LIMIT_TOL))
+        ok = bool(form.within(ps, q[None], lower=lower, upper=upper)[0])
+        if ranked and math.isfinite(d) and ok:
+            every.append((d, int(b), float(psi), q.copy()))
         if math.isfinite(d) and ok and d < best[0]:
             best[:] = [d, int(b), float(psi), q.copy()]
 
@@ -189,8 +195,8 @@ def nearest(form, ps, lower, upper, per, ref, w, *, window=None):
             ds = np.concatenate([dist(qe[:1]), Dg[keep, b], dist(qe[1:])])
             left = np.concatenate([[np.inf], ds[:-1]])
             right = np.concatenate([ds[1:], [np.inf]])
-            for i in np.flatnonzero((ds <= left) & (ds <= right)):
-                starts.append((b, ts[i], ts[max(i - 1, 0)], ts[min(i + 1, ts.size - 1)]))
+            for m in np.flatnonzero((ds <= left) & (ds <= right)):
+                starts.append((b, ts[m], ts[max(m - 1, 0)], ts[min(m + 1, ts.size - 1)]))
     if starts:
         br, t, a, c = (np.array(x) for x in zip(*starts, strict=True))
         br = br.astype(int)
@@ -217,15 +223,17 @@ def nearest(form, ps, lower, upper, per, ref, w, *, window=None):
             for rr in range(4):
                 offer(4 * e + rr, psi, R[4 * e + rr])
             if _aligned_sin(V, tr, px) <= DIRECT_SIN:  # aligned to rounding: the member itself
-                q = _direct_member(form, ps, e, tr, px, q, x, lower)
+                q = _direct_member(form, ps, e, tr, px, q, x, lower - tol + LIMIT_TOL)
                 o = 1 - tr
                 io, ko = (4, 6) if o else (0, 2)
                 if _aligned_sin(V, o, px) <= DIRECT_SIN:  # the other triple aligned at the same ψ too
                     so = 1.0 if V[7 if o else 2] @ [math.sin(px), math.cos(px), 1.0] > 0 else -1.0
                     xo = family_member(lower, upper, ref, w, io, ko, so, q[io] + so * q[ko])
                     if not math.isnan(xo):
-                        q = _direct_member(form, ps, e, o, px, q, xo, lower)
+                        q = _direct_member(form, ps, e, o, px, q, xo, lower - tol + LIMIT_TOL)
                 offer(4 * e + r, px, q)
+    if ranked:
+        return sorted(every, key=lambda c: c[0])
     if best[1] < 0:
         return None
     return tuple(best)

@@ -15,8 +15,9 @@ import numpy as np
 from planner._checks import as_matrix, as_pose, as_vector, check_number
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.interval_sets import merge_intervals
+from planner.ik.polish import Polisher
 from planner.ik.srs import search
-from planner.ik.srs.arm_angle import BRANCHES, ArmAngleForm, rotation
+from planner.ik.srs.arm_angle import BRANCHES, TAU_MARGIN, ArmAngleForm, rotation
 from planner.ik.srs.intervals import LIMIT_TOL, assemble, feasible_cells
 from planner.ik.srs.native import compiled_for
 from planner.ik.srs.structure import describe, recognize
@@ -36,6 +37,13 @@ _BATCH_CHUNK = 4096
 _STEP_FACTOR = 5.0  # this many times the path's own first-order step δ ...
 _STEP_FLOOR = 0.01  # ... plus this many rad
 _MIN_FRACTION = 2.0**-12  # a sub-step of the pose segment this small that still jumps is a jump
+_CANDIDATES = 64  # nearest tries at most this many candidates, nearest first, until one passes
+_DESCENT_TOL = 1e-13  # m and rad: ‖e‖ of the solutions the descent of nearest moves along
+_MOVED = 1e-9  # rad: a descent that moves a joint farther than this re-reads the arm angle
+_SINGULAR_BAND = 1e-2  # nearest descends on the arm's FK where _singularity(q) is below this ...
+_EXACT = 1e-14  # ... and everywhere on an arm whose misfit (SrsParams.misfit) exceeds this
+_STARTS = 12  # the most candidates _multistart descends from
+_REF_PATIENCE = 20  # _multistart's Newton from q_ref: iterations without halving the error before it stops
 
 
 class SrsIK:
@@ -82,6 +90,9 @@ class SrsIK:
         self.lower.setflags(write=False)
         self.upper.setflags(write=False)
         self._native = compiled_for(self.form, params, (_FK_TOL, *self._tol_gain))
+        self._polisher = Polisher(arm)
+        self._inexact = params.misfit > _EXACT
+        self._near = (math.inf, math.inf)  # set by _closed_nearest
         lo, hi = 2.0 * (self.form._K0 - self.form._rho4), 2.0 * (self.form._K0 + self.form._rho4)
         self._reach = (math.sqrt(max(lo, 0.0)), math.sqrt(max(hi, 0.0)))  # |W − S| range [m]
 
@@ -126,22 +137,32 @@ class SrsIK:
                 k, rows = nat.solve(T, psi)
                 if k >= 0:
                     return rows[:k].copy()
-                if k == -2:
-                    self._verified(T, rows[:1], "solve")  # raises SolverError, saying why
+                if k == -2:  # a clipped row misses the pose: polished by the NumPy path
+                    return self._solve_py(T, psi)
                 self._refuse(T)  # k == -1
         T = self._pose(T)
         psi = check_number(psi, "psi [rad]")
         if self._native is not None:  # T given as another kind of array or a nested list
             return self.solve(np.array(T, dtype=np.float64), psi)
-        q, ok = self._solve_rows(T[None], np.array([[psi]]))
-        return self._verified(T, q[0, 0][ok[0, 0]], "solve")
+        return self._solve_py(T, psi)
+
+    def _solve_py(self, T: np.ndarray, psi: float) -> np.ndarray:
+        """:meth:`solve` in NumPy, rows that miss the pose after clipping polished."""
+        q, ok, strict = self._solve_rows(T[None], np.array([[psi]]))
+        return self._repaired(T, q[0, 0][ok[0, 0]], strict[0, 0][ok[0, 0]], "solve")
 
     def _solve_rows(self, Ts: np.ndarray, psi: np.ndarray):
-        """All branches at ψ (N, P): q (N, P, 8, 7) clipped, in-limit flags (N, P, 8)."""
+        """All branches at ψ (N, P): q (N, P, 8, 7) clipped, in-limit flags (N, P, 8).
+
+        In limit as ``ArmAngleForm.within`` counts it (LIMIT_TOL + the pose's widening near
+        the stretched elbow and, on a misfit arm, near aligned axes); the third array says
+        which rows are within LIMIT_TOL alone.
+        """
         ps = self.form.setup(Ts)
         q = self.form.angles(ps, psi, lower=self.lower, upper=self.upper)
-        ok = np.all((q >= self.lower - LIMIT_TOL) & (q <= self.upper + LIMIT_TOL), axis=-1)
-        return np.clip(q, self.lower, self.upper), ok
+        ok = self.form.within(ps, q, lower=self.lower, upper=self.upper)
+        strict = np.all((q >= self.lower - LIMIT_TOL) & (q <= self.upper + LIMIT_TOL), axis=-1)
+        return np.clip(q, self.lower, self.upper), ok, strict
 
     def solve_batch(self, Ts, psis) -> tuple[np.ndarray, np.ndarray]:
         """Vectorized :meth:`solve`: Ts (N, 4, 4), ψs (N,) → q (N, 8, 7), ok (N, 8).
@@ -165,7 +186,7 @@ class SrsIK:
         ok = np.empty((n, 8), dtype=bool)
         for i in range(0, n, _BATCH_CHUNK):
             sl = slice(i, i + _BATCH_CHUNK)
-            qc, okc = self._solve_rows(Ts[sl], psi[sl, None])
+            qc, okc, _ = self._solve_rows(Ts[sl], psi[sl, None])
             q[sl], ok[sl] = qc[:, 0], okc[:, 0]
         ok &= self._passes(Ts, q)
         q[~ok] = np.nan
@@ -237,12 +258,13 @@ class SrsIK:
             raise InvalidInput(f"per_interval must be ≥ 1, got {per_interval!r}")
         T = self._pose(T)
         per = self.branch_intervals(T)
-        out = []
+        out, exact = [], []
         for b, ivs in enumerate(per):
             for lo, hi in ivs:
                 psi = np.linspace(lo, hi, int(per_interval)) if hi > lo else np.array([lo])
-                q, ok = self._solve_rows(T[None], psi[None])
+                q, ok, strict = self._solve_rows(T[None], psi[None])
                 out.append(q[0, ok[0, :, b], b])
+                exact.append(strict[0, ok[0, :, b], b])
         if not out:
             raise Unreachable(self.why_unreachable(T))
         sols = np.concatenate(out)
@@ -251,7 +273,13 @@ class SrsIK:
                 "solve_all: the feasible arm-angle intervals hold no solution at the sampled ψ "
                 "(inconsistent intervals); please report this pose"
             )
-        return self._verified(T, sols, "solve_all")
+        sols = self._repaired(T, sols, np.concatenate(exact), "solve_all")
+        if not len(sols):
+            raise SolverError(
+                "solve_all: no sampled solution of the widened limits near the stretched elbow "
+                "could be polished onto the pose within the limits; please report this pose"
+            )
+        return sols
 
     # -- choices in the redundancy ---------------------------------------------------
     def nearest(self, T, q_ref, *, weights=None) -> np.ndarray:
@@ -276,13 +304,115 @@ class SrsIK:
         return q
 
     def _nearest(self, T, ref, w, *, window=None):
-        """(q, b, ψ) of :meth:`nearest`; ``window`` = (lo, hi) restricts ψ."""
+        """(q, b, ψ) of :meth:`nearest`; ``window`` = (lo, hi) restricts ψ (and skips the descent).
+
+        The closed form's answer, then on the arm's own forward kinematics: where the answer
+        is within 1e-2 of a singular configuration, or always on an arm that is SRS only to
+        a misfit (SrsParams.misfit > 1e-14), the descent along the solutions of
+        :meth:`_refined`; on such an arm, where the pose comes within ~1e-3 rad of aligned
+        axes (the closed form's ranking of candidates is then unreliable by the misfit over
+        the distance to the singularity), the descent from each of the best distinct
+        candidates, the nearest result kept (:meth:`_multistart`).
+        """
+        q, b, psi = self._closed_nearest(T, ref, w, window=window)
+        if window is not None:
+            return q, b, psi
+        if self._inexact:
+            if self._near[0] <= search.FAMILY_GAP:
+                return self._multistart(T, ref, w, (q, b, psi))
+        elif self._singularity(q) >= _SINGULAR_BAND:
+            return q, b, psi
+        p = self._refined(T, q, ref, w)
+        if p is None:
+            return q, b, psi
+        if float(np.abs(p - q).max()) > _MOVED:
+            psi, b = self.arm_angle(p)
+        return p, b, psi
+
+    def _refined(self, T, q, ref, w) -> np.ndarray | None:
+        """Return q polished and descended toward ref on the arm's FK, or None when that is no nearer.
+
+        Newton within the limits (:meth:`Polisher.polish`), then the descent along the
+        solutions no less exact than that (:meth:`Polisher.descend`; within the limits a
+        misfit arm's answer near a singularity may not polish below 1e-13); the result must
+        pass :meth:`_passes` and be nearer ref in the weighted norm than q.
+        """
+        p, err = self._polisher.polish(T, q)
+        p = self._polisher.descend(T, p, ref, weights=w, tol=max(_DESCENT_TOL, 1.001 * err))
+        if not float(w @ (p - ref) ** 2) < float(w @ (q - ref) ** 2):
+            return None
+        if not self._passes(T[None], p[None, None])[0, 0]:
+            return None
+        return p
+
+    def _multistart(self, T, ref, w, first):
+        """(q, b, ψ): the nearest of the descents from the best distinct candidates of the search.
+
+        At most :data:`_STARTS` candidates of the NumPy search (ranked by distance, one per
+        branch and arm angle to 1e-6 rad), each refined by :meth:`_refined`, and the local
+        numeric solve from ref (Newton within the limits, then the descent); ``first`` is the
+        closed form's answer (kept when nothing nearer passes).
+        """
+        best_q, best_b, best_psi = first
+        p = self._refined(T, best_q, ref, w)
+        if p is not None:
+            best_q = p
+        best = float(w @ (best_q - ref) ** 2)
+        ps = self.form.setup(T[None])
+        pts, at, cells, _ = feasible_cells(self.form, ps, self.lower, self.upper)
+        per = assemble(pts, at, cells)
+        tried: set = set()
+        moved = False
+        # and the local numeric solve from ref itself (Levenberg–Marquardt within the limits)
+        p, err = self._polisher.polish(T, np.clip(ref, self.lower, self.upper), patience=_REF_PATIENCE)
+        if err <= _FK_TOL:
+            p = self._polisher.descend(T, p, ref, weights=w, tol=max(_DESCENT_TOL, 1.001 * err))
+            if self._passes(T[None], p[None, None])[0, 0] and float(w @ (p - ref) ** 2) < best:
+                best_q, best, moved = p, float(w @ (p - ref) ** 2), True
+        for _value, b, psi, q in search.nearest(
+            self.form, ps, self.lower, self.upper, per, ref, w, ranked=True
+        ):
+            key = (b, round(psi, 6))
+            if key in tried:
+                continue
+            tried.add(key)
+            if len(tried) > _STARTS:
+                break
+            p = self._refined(T, np.clip(q, self.lower, self.upper), ref, w)
+            if p is not None and float(w @ (p - ref) ** 2) < best:
+                best_q, best, moved = p, float(w @ (p - ref) ** 2), True
+        if moved or float(np.abs(best_q - first[0]).max()) > _MOVED:
+            best_psi, best_b = self.arm_angle(best_q)
+        return best_q, best_b, best_psi
+
+    def _singularity(self, q: np.ndarray) -> float:
+        """min(|sin(θ2 − φ_s)|, |sin(θ6 − φ_w)|, |sin(θ4 − δ4)|): 0 at a singular configuration.
+
+        θ2 − φ_s = 0 or π aligns axes 1 and 3, θ6 − φ_w axes 5 and 7, θ4 − δ4 = 0 or π
+        stretches or folds the elbow.
+        """
+        phi = self.form.phi
+        return min(
+            abs(math.sin(q[1] - phi[0])),
+            abs(math.sin(q[5] - phi[1])),
+            abs(math.sin(q[3] - self.form._delta4)),
+        )
+
+    def _closed_nearest(self, T, ref, w, *, window=None):
+        """(q, b, ψ) of the closed form's search (before the descent of :meth:`_nearest`).
+
+        Sets ``self._near`` = (least aligned gap 1 − |U| of the pose's extremes, 1 − |K/ρ4|).
+        """
         if self._native is not None:
             code, q, b, psi = self._native.nearest(T, ref, w, window)
+            self._near = self._native.near_singular
             if code == 1:
                 return q, b, psi
-            if code == -2:
-                self._verified(T, q, "nearest")  # raises SolverError, saying why
+            if code == -2:  # the clipped answer misses the pose: polished, else the next candidate
+                fixed = self._repaired(T, q[None], np.zeros(1, dtype=bool), "nearest")
+                if len(fixed):
+                    return fixed[0], b, psi
+                return self._nearest_py(T, ref, w, window=window)
             if code == 0:
                 raise Unreachable(self.why_unreachable(T))
             if code == -3:
@@ -291,10 +421,14 @@ class SrsIK:
         return self._nearest_py(T, ref, w, window=window)
 
     def _nearest_py(self, T, ref, w, *, window=None):
-        """:meth:`_nearest` in NumPy (the reference of the compiled path)."""
+        """:meth:`_closed_nearest` in NumPy (the reference of the compiled path)."""
         ps = self.form.setup(T[None])
         if not ps.exists[0]:
             raise Unreachable(self.why_unreachable(T))
+        self._near = (
+            min(x[1] for x in search.extremes(ps.values[0])),
+            1.0 - abs(float(ps.reach[0])),
+        )
         pts, at, cells, _ = feasible_cells(self.form, ps, self.lower, self.upper)
         per = assemble(pts, at, cells)
         if window is not None:
@@ -302,12 +436,15 @@ class SrsIK:
             per = [[(max(a, lo_w), min(b, hi_w)) for a, b in ivs if a <= hi_w and b >= lo_w] for ivs in per]
         if not any(per):
             raise Unreachable(self.why_unreachable(T))
-        found = search.nearest(self.form, ps, self.lower, self.upper, per, ref, w, window=window)
-        if found is None:
-            raise SolverError(_NO_CANDIDATE)
-        _value, b, psi, q = found
-        q = np.clip(q, self.lower, self.upper)
-        return self._verified(T, q, "nearest"), int(b), float(psi)
+        found = search.nearest(self.form, ps, self.lower, self.upper, per, ref, w, window=window, ranked=True)
+        for _value, b, psi, q in found[:_CANDIDATES]:
+            # a candidate in the widened limits only may not be a solution within the limits:
+            # polished, else the next one; a strictly in-limit candidate that fails is a bug
+            strict = bool(np.all((q >= self.lower - LIMIT_TOL) & (q <= self.upper + LIMIT_TOL)))
+            fixed = self._repaired(T, np.clip(q, self.lower, self.upper)[None], np.array([strict]), "nearest")
+            if len(fixed):
+                return fixed[0], int(b), float(psi)
+        raise SolverError(_NO_CANDIDATE)
 
     def follow(self, Ts, *, q0=None, dt: float = 0.01) -> Trajectory:
         """Joint trajectory (N, 7) following hand poses Ts (N, 4, 4), exact at every sample.
@@ -413,7 +550,8 @@ class SrsIK:
         d = max |RᵀR − I| of Ts[i].
         """
         N, k = Q.shape[:2]
-        F = self._fk(np.where(np.isfinite(Q), Q, 0.0).reshape(-1, 7)).reshape(N, k, 4, 4)
+        fk = self._fk if self._native is None else self._native.fk
+        F = fk(np.where(np.isfinite(Q), Q, 0.0).reshape(-1, 7)).reshape(N, k, 4, 4)
         pos = np.linalg.norm(F[..., :3, 3] - Ts[:, None, :3, 3], axis=-1)
         rot = np.abs(F[..., :3, :3] - Ts[:, None, :3, :3]).max(axis=(-2, -1))
         R = Ts[:, :3, :3]
@@ -421,6 +559,27 @@ class SrsIK:
         gain_p, gain_r = self._tol_gain
         within = ((Q >= self.lower) & (Q <= self.upper)).all(axis=-1)
         return within & (pos <= _FK_TOL + gain_p * defect) & (rot <= _FK_TOL + gain_r * defect)
+
+    def _repaired(self, T: np.ndarray, Q: np.ndarray, strict: np.ndarray, what: str) -> np.ndarray:
+        """Return the rows Q (k, 7) that pass :meth:`_passes`, a failing row polished first.
+
+        A row that still fails after the polish is dropped when it came from the widened
+        limits only (``strict`` False: not a solution within the limits after all), else
+        :meth:`_verified` raises SolverError for it.
+        """
+        ok = self._passes(T[None], Q[None])[0]
+        if ok.all():
+            return Q
+        keep = []
+        for q, good, exact in zip(Q, ok, strict, strict=True):
+            if not good:
+                q, _ = self._polisher.polish(T, q)
+                if not self._passes(T[None], q[None, None])[0, 0]:
+                    if not exact:
+                        continue
+                    self._verified(T, q, what)  # raises SolverError, saying why
+            keep.append(q)
+        return np.array(keep).reshape(-1, 7)
 
     def _verified(self, T: np.ndarray, Q: np.ndarray, what: str) -> np.ndarray:
         """Return Q unchanged when every row passes :meth:`_passes` for pose T, else raise SolverError."""
@@ -436,14 +595,18 @@ class SrsIK:
         dist = float(np.linalg.norm(W - self.form.S))
         if not ps.exists[0]:
             lo, hi = self._reach
+            side, excess = ("farther", dist - hi) if dist > hi else ("nearer", lo - dist)
             return (
-                f"hand pose out of reach: its wrist centre {np.round(W, 4).tolist()} m is {dist:.4f} m "
-                f"from the shoulder, outside [{lo:.4f}, {hi:.4f}] m; move the target closer"
+                f"hand pose out of reach: its wrist centre {np.round(W, 4).tolist()} m is {dist:.6g} m "
+                f"from the shoulder, {excess:.3g} m {side} than the elbow allows ([{lo:.6g}, {hi:.6g}] m, "
+                f"proved with the arm's reach margin {self.params.reach_margin:.3g} m); move the target "
+                + ("closer" if dist > hi else "away")
             )
         pts, at, cells, q = feasible_cells(self.form, ps, self.lower, self.upper)
         mids = self.form.angles(ps, (0.5 * (pts[:-1] + pts[1:]))[None], lower=self.lower, upper=self.upper)[0]
         allq = np.concatenate([q, mids])  # (M, 8, 7)
-        within = (allq >= self.lower - LIMIT_TOL) & (allq <= self.upper + LIMIT_TOL)
+        tol = LIMIT_TOL + TAU_MARGIN * float(ps.tau[0])
+        within = (allq >= self.lower - tol) & (allq <= self.upper + tol)
         names = self.arm.joint_names
         never = [names[j] for j in range(7) if not within[..., j].any()]
         if never:

@@ -16,8 +16,10 @@
 #define PI 3.14159265358979311600
 #define TWO_PI 6.28318530717958623200
 #define LIMIT_TOL 1e-10
-#define REACH_TOL 1e-12
 #define STRETCH_SNAP 1e-14    /* 1 - |reach| below this: theta4 exactly at the double root */
+#define SLACK_GAIN 4.0        /* tau = this times theta4's uncertainty (arm_angle.py _SLACK_GAIN) */
+#define MISFIT_CAP 1e-2       /* the most extra slack of an outer angle on a misfit arm */
+#define TAU_MARGIN 1.05       /* the test and the wrap cut allow this times tau (arm_angle.py) */
 #define ALIGNED2 1e-6          /* (1e-3)^2: |sin(theta_mid - phi)| below 1e-3 */
 #define MAX_PTS 128            /* cut points per elbow sign: 48 roots + 2 ends */
 #define MAX_IV 64              /* intervals per branch */
@@ -35,11 +37,15 @@ typedef struct {
     double placeR[7][9], placet[7][3], axes[7][3], tipR[9], tipt[3];
     double fk_tol, gain_p, gain_r;
     double grid_n, newton_iters, refine_gap, family_gap, refine_floor;
+    double reach_tol; /* |K/rho4| <= 1 + this is within reach (the arm's reach margin) */
+    double reach_unc; /* how well a pose fixes K/rho4 (ArmAngleForm.reach_unc) */
+    double misfit_slack; /* near aligned axes, the outer angles' extra slack times sigma */
 } Arm;
 
 typedef struct {
     double T[16];
     double valid, exists, reach, defect;
+    double tau; /* the pose's widening of the limits near the stretched elbow (ArmAngleForm.setup) */
     double theta4[2];
     double V[2][10][3];
     double X[2][2][3][9]; /* [elbow][shoulder, wrist][A, B, C][3x3 row-major] */
@@ -174,11 +180,14 @@ static int setup(const Arm *a, Pose *p, const double *T) {
     double d2 = dot(w, w);
     double reach = (a->K0 - 0.5 * d2) / a->rho4;
     p->reach = reach;
-    p->exists = fabs(reach) <= 1.0 + REACH_TOL;
+    p->exists = fabs(reach) <= 1.0 + a->reach_tol;
     double half = acos(clip(reach, -1.0, 1.0));
     if (1.0 - fabs(reach) <= STRETCH_SNAP) half = reach > 0 ? 0.0 : PI; /* the elbow stretched or folded */
     p->theta4[0] = a->delta4 + half;
     p->theta4[1] = a->delta4 - half;
+    double rc = clip(reach, -1.0, 1.0), sin4 = sqrt(fmax(1.0 - rc * rc, 0.0));
+    double s0 = sqrt(2.0 * STRETCH_SNAP);
+    p->tau = SLACK_GAIN * (a->reach_unc / fmax(sin4, sqrt(2.0 * a->reach_unc)) + clip(4.0 * s0 - sin4, 0.0, 2.0 * s0));
     double nu = sqrt(fmax(d2, 1e-300)), u[3] = {w[0] / nu, w[1] / nu, w[2] / nu};
     double K[9], K2[9], uu[9];
     skew(u, K);
@@ -249,10 +258,10 @@ static void near_aligned(const Arm *a, const Pose *p, int e, int t, double s, do
     const double *lo = a->lower, *hi = a->upper;
     double R[9];
     for (int m = 0; m < 9; m++) R[m] = p->X[e][t][0][m] * s + p->X[e][t][1][m] * c + p->X[e][t][2][m];
-    double sig = fmax(fabs(sin(q[j] - a->phi[t])), 1e-300), slack = 1e-13 / sig;
+    double sig = fmax(fabs(sin(q[j] - a->phi[t])), 1e-300), slack = (1e-13 + p->tau + a->misfit_slack) / sig;
     double th[3];
     for (int m = 0; m < 3; m++) {
-        double base = lo[i + m] - 1e-10;
+        double base = lo[i + m] - 1e-10 - TAU_MARGIN * p->tau;
         th[m] = below_lower(wrap(q[i + m], base), lo[i + m], slack);
     }
     int near_i = lo[i] - slack <= th[0] && th[0] <= hi[i] + slack;
@@ -260,7 +269,7 @@ static void near_aligned(const Arm *a, const Pose *p, int e, int t, double s, do
     double Rb[9];
     rotation(B, th[1], Rb);
     double last = residual_last(A, B, Cc, R, first, Rb);
-    last = below_lower(wrap(last, lo[k] - 1e-10), lo[k], slack);
+    last = below_lower(wrap(last, lo[k] - 1e-10 - TAU_MARGIN * p->tau), lo[k], slack);
     int near = last >= lo[k] - slack && last <= hi[k] + slack;
     int out = last < lo[k] || last > hi[k];
     if (near && out) {
@@ -299,13 +308,26 @@ static void elbow_angles(const Arm *a, const Pose *p, int e, double s, double c,
         x[6] = i6 ? (t7 > 0 ? t7 - PI : t7 + PI) : t7;
         if (al_s) near_aligned(a, p, e, 0, s, c, x);
         if (al_w) near_aligned(a, p, e, 1, s, c, x);
-        for (int jj = 0; jj < 7; jj++) x[jj] = wrap(x[jj], a->lower[jj] - 1e-10);
+        for (int jj = 0; jj < 7; jj++) x[jj] = wrap(x[jj], a->lower[jj] - 1e-10 - TAU_MARGIN * p->tau);
     }
 }
 
-static int within(const Arm *a, const double *q) {
+/* within the limits widened by LIMIT_TOL and the pose's tau, and on a misfit arm the outer
+   angles of a nearly aligned triple by min(misfit_slack / sigma, MISFIT_CAP)
+   (ArmAngleForm.within) */
+static int within(const Arm *a, const Pose *p, const double *q) {
+    double tol[7];
+    for (int j = 0; j < 7; j++) tol[j] = LIMIT_TOL + TAU_MARGIN * p->tau;
+    if (a->misfit_slack > 0.0)
+        for (int t = 0; t < 2; t++) {
+            int i = t ? 4 : 0;
+            double sig = fmax(fabs(sin(q[i + 1] - a->phi[t])), 1e-300);
+            double extra = fmin(a->misfit_slack / sig, MISFIT_CAP);
+            tol[i] += extra;
+            tol[i + 2] += extra;
+        }
     for (int j = 0; j < 7; j++)
-        if (!(q[j] >= a->lower[j] - LIMIT_TOL && q[j] <= a->upper[j] + LIMIT_TOL)) return 0;
+        if (!(q[j] >= a->lower[j] - tol[j] && q[j] <= a->upper[j] + tol[j])) return 0;
     return 1;
 }
 
@@ -412,7 +434,7 @@ int srs_solve(const double *arm, double *pose, const double *T, double psi, doub
     elbow_angles(a, p, 1, s, c, q + 4);
     int k = 0;
     for (int b = 0; b < 8; b++) {
-        if (!within(a, q[b])) continue;
+        if (!within(a, p, q[b])) continue;
         for (int j = 0; j < 7; j++) q[b][j] = clip(q[b][j], a->lower[j], a->upper[j]);
         if (!passes(a, p->T, p->defect, q[b])) {
             memcpy(out, q[b], sizeof q[b]);
@@ -440,7 +462,7 @@ void srs_solve_batch(const double *arm, int n, const double *Ts, const double *p
             elbow_angles(a, &p, 1, s, c, q + 4);
         }
         for (int b = 0; b < 8; b++) {
-            int fine = good && within(a, q[b]);
+            int fine = good && within(a, &p, q[b]);
             if (fine) {
                 for (int j = 0; j < 7; j++) q[b][j] = clip(q[b][j], a->lower[j], a->upper[j]);
                 fine = passes(a, p.T, p.defect, q[b]);
@@ -475,14 +497,14 @@ static int cut_points(const Arm *a, const Pose *p, int e, double *pts) {
     int n = 0;
     for (int m = 0; m < 4; m++)
         for (int l = 0; l < 2; l++) {
-            double beta = l ? a->upper[TJ[m]] : a->lower[TJ[m]], cb = cos(beta), sb = sin(beta);
+            double beta = l ? a->upper[TJ[m]] + p->tau : a->lower[TJ[m]] - p->tau, cb = cos(beta), sb = sin(beta);
             const double *N = p->V[e][TN[m]], *D = p->V[e][TD[m]];
             n += sinusoid_roots(N[0] * cb - D[0] * sb, N[1] * cb - D[1] * sb, N[2] * cb - D[2] * sb, pts + n);
         }
     for (int m = 0; m < 2; m++)
         for (int l = 0; l < 2; l++) {
             int j = m ? 5 : 1;
-            double beta = l ? a->upper[j] : a->lower[j];
+            double beta = l ? a->upper[j] + p->tau : a->lower[j] - p->tau;
             const double *U = p->V[e][m ? 7 : 2];
             n += sinusoid_roots(U[0], U[1], U[2] - cos(beta - a->phi[m]), pts + n);
         }
@@ -512,7 +534,7 @@ static void elbow_intervals(const Arm *a, const Pose *p, int e, double (*ivs)[MA
     for (int i = 0; i + 1 < P; i++) {
         double m = 0.5 * (pts[i] + pts[i + 1]);
         elbow_angles(a, p, e, sin(m), cos(m), q);
-        for (int r = 0; r < 4; r++) cell[i][r] = within(a, q[r]);
+        for (int r = 0; r < 4; r++) cell[i][r] = within(a, p, q[r]);
     }
     for (int r = 0; r < 4; r++) counts[r] = 0;
     for (int i = 0; i < P; i++) {
@@ -523,7 +545,7 @@ static void elbow_intervals(const Arm *a, const Pose *p, int e, double (*ivs)[MA
         }
         if (need) {
             elbow_angles(a, p, e, sin(pts[i]), cos(pts[i]), q);
-            for (int r = 0; r < 4; r++) at[i][r] = within(a, q[r]);
+            for (int r = 0; r < 4; r++) at[i][r] = within(a, p, q[r]);
         } else {
             for (int r = 0; r < 4; r++) at[i][r] = 1;
         }
@@ -589,7 +611,7 @@ static void branch_at(const Search *S, int b, double psi, double *q) {
 
 static void offer(Search *S, int b, double psi, const double *q) {
     double d = distance(S, q);
-    if (!(d == d) || !within(S->a, q)) return;
+    if (!(d == d) || !within(S->a, S->p, q)) return;
     if (d < S->best) {
         S->best = d, S->best_psi = psi, S->best_b = b;
         memcpy(S->best_q, q, sizeof S->best_q);
@@ -658,7 +680,7 @@ static void set_member(const Arm *a, const Pose *p, int e, int t, double psi, do
     for (int m = 0; m < 9; m++) Rt[m] = X[m] * sin(psi) + X[9 + m] * cos(psi) + X[18 + m];
     rotation(a->om[i + 1], q[i + 1], Rb);
     q[i] = x;
-    q[k] = wrap(residual_last(a->om[i], a->om[i + 1], a->om[k], Rt, x, Rb), a->lower[k] - 1e-10);
+    q[k] = wrap(residual_last(a->om[i], a->om[i + 1], a->om[k], Rt, x, Rb), a->lower[k] - 1e-10 - TAU_MARGIN * p->tau);
 }
 
 /* candidates at an aligned extreme psi_x of elbow e, triple t, sign sigma */
@@ -698,7 +720,8 @@ static void family_candidates(Search *S, int e, int t, double psi_x, double sigm
     }
 }
 
-/* nearest: q_out (7), info = (branch, psi, value); returns 1, 0 (no interval: unreachable),
+/* nearest: q_out (7), info = (branch, psi, value, the least aligned gap 1 - |U| of the pose's
+   extremes, 1 - |K/rho4|); returns 1, 0 (no interval: unreachable),
    -1 (T not rigid), -2 (the chosen answer fails the check; it is in q_out), -3 (no in-limit
    candidate) */
 int srs_nearest(const double *arm, double *pose, const double *T, const double *ref, const double *w,
@@ -724,6 +747,7 @@ int srs_nearest(const double *arm, double *pose, const double *T, const double *
         any |= m > 0;
     }
     if (!any) return 0;
+    info[3] = INFINITY, info[4] = 1.0 - fabs(p->reach);
     /* samples: the grid over the circle and, near an aligned extreme, points closing in on it */
     double smp[MAX_SAMPLES];
     int G = (int)a->grid_n, ns = 0;
@@ -739,6 +763,7 @@ int srs_nearest(const double *arm, double *pose, const double *T, const double *
                     ext[4 * nx] = px, ext[4 * nx + 1] = gap, ext[4 * nx + 2] = l ? -1.0 : 1.0;
                     ext[4 * nx + 3] = 2 * e + t;
                     nx++;
+                    info[3] = fmin(info[3], gap);
                     if (!(gap < a->refine_gap) || !(rho > 0)) continue;
                     double width = sqrt(2.0 * fmax(gap, 0.0) / rho), h = TWO_PI / G;
                     double floor_ = fmax(0.05 * width, a->refine_floor);

@@ -14,6 +14,18 @@ The arm is SRS when it has 7 revolute joints and
 
 each within 1e-9 m / 1e-9 rad. :func:`recognize` returns those parameters (else None);
 :func:`describe` says in words what the arm is instead.
+
+**Reach margin.** Within that tolerance the axes need not meet exactly (a URDF that writes
+π/2 as 1.57079632679 misses by ~1e-12 m). Let r_j be the distance of axis j from S
+(j = 1, 2, 3) or from W0 (j = 5, 6, 7). A rotation about axis j moves S (W0) by at most
+the chord 2 r_j, so for every q the wrist centre W = G W0 of the pose satisfies
+
+    | |W − S| − |S − e^{ξ4 θ4} W0| |  ≤  ε = 2 Σ_{j ≠ 4} r_j  (+ rounding),
+
+and the elbow equation bounds |S − e^{ξ4 θ4} W0| exactly. ``SrsParams.reach_margin`` is
+that ε plus a rounding allowance (64 ulp of the arm's size): a pose whose |W − S| is
+more than ε outside the elbow's range is *proved* out of reach; within ε of it the elbow
+is taken stretched (folded) and the answer is checked by forward kinematics as always.
 """
 
 from __future__ import annotations
@@ -26,6 +38,7 @@ import numpy as np
 __all__ = ["SrsParams", "recognize", "describe", "joint_lines"]
 
 TOL = 1e-9  # m and rad: the structure must hold this exactly
+_ROUNDING_ULPS = 64.0  # the reach margin's rounding allowance, in ulp of the arm's size
 
 
 @dataclass(frozen=True)
@@ -54,6 +67,14 @@ class SrsParams:
         Joint limits [rad].
     upper_arm, forearm : float
         |E0 − S| and |W0 − E0| [m], E0 the foot of S on axis 4 (the elbow point).
+    gaps : ndarray (7,)
+        r_j: the distance of axis j from S (j = 1…3) or W0 (j = 5…7) [m]; 0 for joint 4.
+    reach_margin : float
+        ε = 2 Σ r_j plus the rounding allowance [m] (module docstring): how far |W − S|
+        may lie outside the elbow's range for a pose the arm reaches.
+    misfit : float
+        How far the arm is from an exact SRS arm: the largest r_j [m] and |cos| of the
+        four angles that should be right angles (≤ 1e-9 for every recognized arm).
     """
 
     omega: np.ndarray
@@ -68,6 +89,9 @@ class SrsParams:
     upper: np.ndarray
     upper_arm: float
     forearm: float
+    gaps: np.ndarray
+    reach_margin: float
+    misfit: float
 
 
 def joint_lines(arm) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[bool]]:
@@ -148,8 +172,10 @@ def _analyse(arm) -> tuple[SrsParams | None, str]:
     w_gap, W0 = _meeting_point(omega, points, (4, 5, 6))
     if w_gap > TOL:
         return None, f"{head}; axes 5-7 do not meet in a point (wrist offset {w_gap:.6g} m), so not SRS"
+    cosines = []
     for a, b in ((0, 1), (1, 2), (4, 5), (5, 6)):
         c = abs(float(omega[a] @ omega[b]))
+        cosines.append(c)
         if c > TOL:
             return None, (
                 f"{head}; axes {a + 1} and {b + 1} meet but are not perpendicular "
@@ -159,6 +185,11 @@ def _analyse(arm) -> tuple[SrsParams | None, str]:
         return None, f"{head}; joint 4 does not change the shoulder-wrist distance (no elbow), so not SRS"
     w4, p4 = omega[3], points[3]
     E0 = p4 + ((S - p4) @ w4) * w4
+    gaps = np.zeros(7)
+    for j in (0, 1, 2, 4, 5, 6):
+        off = (S if j < 3 else W0) - points[j]
+        gaps[j] = float(np.linalg.norm(off - (off @ omega[j]) * omega[j]))
+    size = float(np.abs(points).max() + np.abs(home[:3, 3]).max() + np.linalg.norm(W0 - S))
     params = SrsParams(
         omega=omega,
         points=points,
@@ -172,6 +203,9 @@ def _analyse(arm) -> tuple[SrsParams | None, str]:
         upper=np.array(arm.upper, dtype=float),
         upper_arm=float(np.linalg.norm(E0 - S)),
         forearm=float(np.linalg.norm(W0 - E0)),
+        gaps=gaps,
+        reach_margin=2.0 * float(gaps.sum()) + _ROUNDING_ULPS * float(np.spacing(max(size, 1.0))),
+        misfit=max(float(gaps.max()), *cosines),
     )
     return params, ""
 

@@ -1,0 +1,224 @@
+"""Newton polish and local descent of IK answers on an arm's own forward kinematics.
+
+A closed form is exact for its ideal structure. On an arm that is only near that structure
+(:mod:`planner.ik.near`), or where the closed form is ill-conditioned (near a singular
+configuration, where the pose fixes some joint angles only to ~ε/|sin|), its answer q₀
+is a seed, refined here on the arm's own kinematics. Notation as in
+:mod:`planner.ik.numeric_lm`: the error
+
+    e(q) = (p* − p(q), log₃(R* R(q)ᵀ))   (6,) [m, rad],   e(q + δ) ≈ e(q) − J(q) δ.
+
+* :meth:`Polisher.polish` — Gauss–Newton within the limits: each step the box-constrained
+  least-squares step δ = argmin ½‖J δ − e‖² + ½ λ‖δ‖² (λ = μ ½‖e‖² + 1e-12, the
+  Levenberg–Marquardt of :func:`planner.ik.numeric_lm.reach`), kept when ‖e‖ decreases,
+  until ‖e‖ ≤ 1e-13. ``hold`` keeps one joint (a redundancy parameter that is a joint
+  angle) at its value: the remaining 6 × 6 system is square, and Newton converges
+  quadratically from a seed in its basin.
+* :meth:`Polisher.descend` — from a solution, the descent along the solutions to the
+  locally nearest one to q_ref in the weighted norm Σ w_j (q_j − r_j)²: each step the
+  linearized problem δ = argmin ½ (d + δ)ᵀ W (d + δ) s.t. J_F δ_F = e over the joints F
+  not held at a limit (d = q − q_ref), clipped into the limits and a trust radius, then
+  restored onto e = 0 by Gauss–Newton; a step is kept when the restored point is a
+  solution nearer q_ref. Its fixed point is a KKT point of the nearest problem.
+* :meth:`Polisher.pose_error` — the check, by the arm's Pinocchio forward kinematics
+  (independent of the compiled chain the iterations use): position error ‖Δp‖ [m] and the
+  largest rotation-matrix entry error (max |ΔR|), the larger of the two.
+
+Nothing here proves convergence; every answer is verified instead (the callers accept a
+polished q only when :meth:`Polisher.pose_error` ≤ their tolerance and q is within the
+limits).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner.ik import numeric_lm
+
+__all__ = ["POLISH_TOL", "Polisher"]
+
+POLISH_TOL = 1e-13  # ‖e‖ [m, rad] at which the Newton polish stops
+_PATIENCE = 4  # Newton iterations without halving ‖e‖ before the polish stops
+_DESCENT_ITERS = 30  # most steps of one descent (it stops at a KKT point first)
+_RESTORE_STEPS = 8  # Gauss–Newton steps of one restoration
+_RADIUS = 0.5  # first trust radius of the descent [rad]
+_STEP_TINY = 1e-13  # a descent step this small is the KKT point
+_DAMPING = 1e-12  # λ̄ of the restoration and of the descent's least squares
+_WEIGHT_FLOOR = 1e-9  # relative: weights below this times the largest are raised to it
+
+
+class Polisher:
+    """Newton polish and nearest descent on one arm (module docstring).
+
+    Parameters
+    ----------
+    arm : Arm
+        The arm whose forward kinematics the answers must reproduce (its limits bound
+        every iterate).
+    """
+
+    def __init__(self, arm):
+        self.arm = arm
+        self.chain = numeric_lm.chain_of(arm)
+        self.lib = numeric_lm.compiled() if arm.n <= numeric_lm.MAX_JOINTS_COMPILED else None
+        self.lower = np.array(arm.lower, dtype=float)
+        self.upper = np.array(arm.upper, dtype=float)
+        self._evals = np.zeros(1)
+        self._T = np.zeros((4, 4))  # the compiled calls' buffers
+        self._ref = np.zeros(arm.n)
+
+    def _search(self, T: np.ndarray) -> numeric_lm.Search:
+        return numeric_lm.Search(self.chain, np.ascontiguousarray(T, dtype=float), self.lib)
+
+    def _bounds(self, q: np.ndarray, hold: int | None) -> tuple[np.ndarray, np.ndarray]:
+        lower, upper = self.lower.copy(), self.upper.copy()
+        if hold is not None:
+            lower[hold] = upper[hold] = min(max(q[hold], self.lower[hold]), self.upper[hold])
+        return lower, upper
+
+    def polish(
+        self, T: np.ndarray, q: np.ndarray, *, hold: int | None = None, patience: int = _PATIENCE
+    ) -> tuple[np.ndarray, float]:
+        """Newton from q (n,) toward T (4, 4) within the limits: (q, ‖e(q)‖ [m, rad]).
+
+        ``hold`` = the index of a joint kept at q[hold] (clipped into its limits), or None;
+        ``patience`` iterations without halving ‖e‖ end the search (at most 20× that in all).
+        """
+        lower, upper = self._bounds(np.asarray(q, dtype=float), hold)
+        q = np.clip(np.array(q, dtype=float), lower, upper)
+        if self.lib is None:
+            return numeric_lm.reach(
+                self.chain, q, T[:3, 3], T[:3, :3], lower, upper, tol=POLISH_TOL, patience=patience
+            )
+        self._T[...] = T
+        err = self.lib.nlm_reach(
+            self.chain.ptr["packed"],
+            lower.ctypes.data,
+            upper.ctypes.data,
+            self._T.ctypes.data,
+            1,
+            q.ctypes.data,
+            POLISH_TOL,
+            int(patience),
+            self._evals.ctypes.data,
+        )
+        return q, float(err)
+
+    def descend(
+        self, T: np.ndarray, q: np.ndarray, q_ref: np.ndarray, *, weights=None, tol: float
+    ) -> np.ndarray:
+        """Descend from the solution q toward q_ref along the solutions of T (module docstring).
+
+        Returns a solution (‖e‖ ≤ ``tol`` [m, rad]) at least as near q_ref in the weighted
+        norm as q is after restoration; q itself (clipped) when its restoration misses ``tol``.
+        """
+        q = np.clip(np.array(q, dtype=float), self.lower, self.upper)
+        w = None if weights is None else np.asarray(weights, dtype=float)
+        if (w is None or np.all(w == w[0]) and w[0] > 0) and self.lib is not None:
+            self._T[...] = T
+            self._ref[...] = q_ref
+            c = self.chain.ptr
+            self.lib.nlm_nearest(
+                c["packed"],
+                c["lower"],
+                c["upper"],
+                self._T.ctypes.data,
+                1,
+                q.ctypes.data,
+                self._ref.ctypes.data,
+                tol,
+                _DESCENT_ITERS,
+                self._evals.ctypes.data,
+            )
+            return q
+        search = self._search(T)
+        if w is None or np.all(w == w[0]) and w[0] > 0:
+            return search.nearest(q, np.asarray(q_ref, dtype=float), tol=tol, max_iter=_DESCENT_ITERS)
+        return _weighted_descent(search, q, np.asarray(q_ref, dtype=float), w, self.lower, self.upper, tol)
+
+    def pose_error(self, T: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """(k,) max(‖Δp‖ [m], max |ΔR|) of each row of Q (k, n) by the arm's Pinocchio FK."""
+        Q = np.atleast_2d(Q)
+        out = np.empty(Q.shape[0])
+        for i, q in enumerate(Q):
+            if not np.all(np.isfinite(q)):
+                out[i] = math.inf
+                continue
+            F = self.arm._fk(q)
+            out[i] = max(
+                float(np.linalg.norm(F[:3, 3] - T[:3, 3])), float(np.abs(F[:3, :3] - T[:3, :3]).max())
+            )
+        return out
+
+
+def _restore(search, q, lower, upper) -> tuple[np.ndarray, float]:
+    """Gauss–Newton box steps from q back onto e = 0 while ‖e‖ decreases: (q, ‖e‖)."""
+    e, J = search.error_jacobian(q)
+    err = float(np.linalg.norm(e))
+    for _ in range(_RESTORE_STEPS):
+        if err <= 0.1 * POLISH_TOL:
+            break
+        dq = numeric_lm.box_lm_step(J, e, _DAMPING, lower - q, upper - q)
+        q_new = np.clip(q + dq, lower, upper)
+        e_new, J_new = search.error_jacobian(q_new)
+        err_new = float(np.linalg.norm(e_new))
+        if not err_new < err:
+            break
+        q, e, J, err = q_new, e_new, J_new, err_new
+    return q, err
+
+
+def _weighted_step(J, e, d, w, lb, ub) -> np.ndarray:
+    """δ with δ_F = argmin ½(d + δ)ᵀW(d + δ) s.t. J_F δ_F = e − J_H δ_H, the joints H held at lb or ub.
+
+    δ_F = −d_F + W_F⁻¹ J_Fᵀ (J_F W_F⁻¹ J_Fᵀ + λ̄ I)⁻¹ (r + J_F d_F), r = e − J_H δ_H; a joint
+    whose δ would leave its box joins H (a round at a time).
+    """
+    n = d.shape[0]
+    held = np.zeros(n, dtype=bool)
+    dq = np.zeros(n)
+    for _ in range(n):
+        free = ~held
+        if free.any():
+            JF = J[:, free]
+            winv = 1.0 / w[free]
+            r = e - J[:, held] @ dq[held] + JF @ d[free]
+            A = (JF * winv) @ JF.T + _DAMPING * np.eye(J.shape[0])
+            dq[free] = -d[free] + winv * (JF.T @ np.linalg.solve(A, r))
+        leaving = free & ((dq < lb) | (dq > ub))
+        if not leaving.any():
+            break
+        dq = np.clip(dq, lb, ub)
+        held |= leaving
+    return dq
+
+
+def _weighted_descent(search, q, q_ref, w, lower, upper, tol) -> np.ndarray:
+    """:meth:`Polisher.descend` in the weighted norm (NumPy; weights floored at 1e-9 × max)."""
+    w = np.maximum(w, _WEIGHT_FLOOR * max(float(w.max()), 1e-300))
+
+    def dist(x):
+        return float(w @ (x - q_ref) ** 2)
+
+    q_r, err_r = _restore(search, q, lower, upper)
+    if err_r <= tol:
+        q = q_r
+    radius, best = _RADIUS, dist(q)
+    for _ in range(_DESCENT_ITERS):
+        e, J = search.error_jacobian(q)
+        dq = _weighted_step(J, e, q - q_ref, w, lower - q, upper - q)
+        step = float(np.max(np.abs(dq)))
+        if step < _STEP_TINY:
+            break
+        q_new, err_new = _restore(search, q + np.clip(dq, -radius, radius), lower, upper)
+        d_new = dist(q_new)
+        if err_new <= tol and d_new < best:
+            q, best = q_new, d_new
+            radius = min(2.0 * radius, 1.0)
+        else:
+            radius = 0.25 * min(radius, step)
+            if radius < 1e-12:
+                break
+    return q

@@ -1,0 +1,229 @@
+"""SrsIK on SRS URDFs written with rounded constants, near the singular q2, q4, q6 = 0.
+
+The URDFs are written here as pybullet's ``kuka_iiwa/model.urdf`` writes the iiwa 14: every
+joint turns about its own z axis and the frames are turned by ``rpy`` angles of ±π/2 and π,
+written with a given number of decimals (pybullet: 11, so π/2 = 1.57079632679), and the
+limits likewise. The truths: the arm's own Pinocchio FK (the configuration a pose came from
+is a known solution), the nominal iiwa 14 (:func:`planner.robots.iiwa14`), a dense scan of
+the arm angle over all branches, and the numeric IK without the closed form.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import planner as pl
+from planner.errors import SolverError, Unreachable
+from planner.ik import solve_numeric
+from planner.ik.srs import SrsIK, recognize
+
+#: joint placements of pybullet's iiwa 14: (rpy as multiples (r, p, y) of π/2, xyz [m])
+_PYBULLET_JOINTS = [
+    ((0, 0, 0), "0 0 0.1575"),
+    ((1, 0, 2), "0 0 0.2025"),
+    ((1, 0, 2), "0 0.2045 0"),
+    ((1, 0, 0), "0 0 0.2155"),
+    ((-1, 2, 0), "0 0.1845 0"),
+    ((1, 0, 0), "0 0 0.2155"),
+    ((-1, 2, 0), "0 0.081 0"),
+]
+_LIMITS_DEG = (170, 120, 170, 120, 170, 120, 175)
+_TIP = "0 0 0.045"  # to the flange (tool0), 0.126 m past the wrist with the 0.081 above
+
+
+def _num(x: float, digits: int | None) -> str:
+    return repr(float(x)) if digits is None else repr(round(float(x), digits))
+
+
+def iiwa_urdf(digits: int | None) -> str:
+    """The URDF text of the iiwa 14 in pybullet's form, π-constants rounded to ``digits`` decimals."""
+    out = ['<?xml version="1.0"?>', '<robot name="lbr_iiwa">', '<link name="lbr_iiwa_link_0"/>']
+    for i, ((r, p, y), xyz) in enumerate(_PYBULLET_JOINTS):
+        rpy = " ".join(_num(k * math.pi / 2, digits) for k in (r, p, y))
+        lim = _num(math.radians(_LIMITS_DEG[i]), digits)
+        out += [
+            f'<link name="lbr_iiwa_link_{i + 1}"/>',
+            f'<joint name="lbr_iiwa_joint_{i + 1}" type="revolute">'
+            f'<parent link="lbr_iiwa_link_{i}"/><child link="lbr_iiwa_link_{i + 1}"/>'
+            f'<origin rpy="{rpy}" xyz="{xyz}"/><axis xyz="0 0 1"/>'
+            f'<limit effort="300" lower="-{lim}" upper="{lim}" velocity="10"/></joint>',
+        ]
+    out += [
+        '<link name="tool0"/>',
+        '<joint name="tool0_joint" type="fixed"><parent link="lbr_iiwa_link_7"/><child link="tool0"/>'
+        f'<origin rpy="0 0 0" xyz="{_TIP}"/></joint>',
+        "</robot>",
+    ]
+    return "\n".join(out)
+
+
+_ARMS: dict = {}
+
+
+@pytest.fixture(scope="module")
+def rounded(tmp_path_factory):
+    """rounded(digits) → (arm, SrsIK) of the URDF written with that many decimals (None: full)."""
+    folder = tmp_path_factory.mktemp("rounded_urdfs")
+
+    def make(digits):
+        if digits not in _ARMS:
+            path = folder / f"iiwa_{digits}.urdf"
+            path.write_text(iiwa_urdf(digits))
+            arm = pl.robots.from_urdf(str(path), tip="tool0")
+            _ARMS[digits] = (arm, SrsIK(arm))
+        return _ARMS[digits]
+
+    return make
+
+
+def pose_error(arm, q, T) -> float:
+    F = arm.fk(q)
+    return max(float(np.linalg.norm(F[:3, 3] - T[:3, 3])), float(np.abs(F[:3, :3] - T[:3, :3]).max()))
+
+
+def in_limits(arm, q) -> bool:
+    return bool(np.all(q >= arm.lower) and np.all(q <= arm.upper))
+
+
+#: the elbow's curvature c [m] of |W − S| = l_u + l_f − c θ4² near the stretched elbow
+_ELBOW_C = 0.42 * 0.40 / (2 * (0.42 + 0.40))
+
+
+def slack(arm, q, T) -> float:
+    """How far the pose T, reproduced by q to e = pose_error, lets a solution's distance move [rad].
+
+    Near the stretched elbow the pose fixes θ4 only to √(e / c); near aligned axes 1, 3
+    (5, 7) it fixes θ1 − θ3 (θ5 − θ7) only to ~e / |sin θ2| (|sin θ6|).
+    """
+    e = max(pose_error(arm, q, T), 1e-16)
+    sines = max(min(abs(math.sin(q[1])), abs(math.sin(q[5]))), 1e-12)
+    return math.sqrt(e / _ELBOW_C) + e / sines
+
+
+@pytest.mark.parametrize("digits", [None, 16, 13, 11, 10])
+def test_the_written_urdf_is_the_iiwa_14(rounded, digits):
+    """The rounded URDF is the nominal iiwa 14 to its rounding, and SrsIK takes it as an SRS arm."""
+    arm, ik = rounded(digits)
+    nominal = pl.robots.iiwa14()
+    Q = np.random.default_rng(2).uniform(arm.lower, arm.upper, size=(50, 7))
+    worst = max(float(np.abs(arm.fk(q) - nominal.fk(q)).max()) for q in Q)
+    assert worst <= (1e-14 if digits in (None, 16) else 60 * 10.0**-digits)
+    np.testing.assert_allclose(arm.upper, nominal.upper, atol=10.0**-10)
+    params = recognize(arm)
+    assert params is not None and params.misfit <= 1e-9
+    # the reach margin bounds how far the rounded axes let |W − S| leave the elbow's range
+    assert params.reach_margin >= 2 * params.gaps.sum()
+
+
+@st.composite
+def near_singular(draw):
+    """(digits, q as unit-interval fractions, the singular joint, its offset, q_ref fractions)."""
+    digits = draw(st.sampled_from([None, 13, 12, 11, 10]))
+    u = draw(st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7))
+    joint = draw(st.sampled_from([1, 3, 5]))
+    offset = draw(st.sampled_from([-1.0, 1.0])) * 10.0 ** -draw(st.floats(6.0, 12.0))
+    ref = draw(st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7))
+    return digits, u, joint, offset, ref
+
+
+@settings(derandomize=True, deadline=None, max_examples=60)
+@given(near_singular())
+def test_closed_form_agrees_with_numeric_near_singular(rounded, case):
+    """Within 1e-12 … 1e-6 of q2, q4 or q6 = 0 on rounded URDFs: no Unreachable, the global nearest.
+
+    The pose comes from a configuration (a known solution): intervals are not empty; nearest
+    reproduces the pose, is within the limits, is no farther from q_ref than that solution,
+    than the best of a dense ψ scan of all branches, or than the numeric IK's answer from q_ref
+    (up to how far that answer's own pose error lets it move, :func:`slack`); from the
+    solution itself it returns that solution; solve_numeric hands the pose to the closed form.
+    """
+    digits, u, joint, offset, ref = case
+    arm, ik = rounded(digits)
+    q = arm.lower + np.array(u) * (arm.upper - arm.lower)
+    for j in (1, 3, 5):  # the other two at least 0.05 rad from singular (several at once: see below)
+        q[j] = offset if j == joint else math.copysign(max(abs(q[j]), 0.05), q[j])
+    T = arm.fk(q)
+    q_ref = arm.lower + np.array(ref) * (arm.upper - arm.lower)
+    assert ik.intervals(T), "a pose reached by an in-limit configuration has feasible arm angles"
+    qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    dn = float(np.linalg.norm(qn - q_ref))
+    assert dn <= np.linalg.norm(q - q_ref) + 1e-9
+    # the dense scan: every branch on 20001 arm angles, each row checked by the arm's FK
+    psi = np.linspace(-np.pi, np.pi, 20001)
+    Q = ik.form.angles(ik.form.setup(T[None]), psi[None], lower=ik.lower, upper=ik.upper)[0].reshape(-1, 7)
+    Q = Q[np.all((Q >= arm.lower) & (Q <= arm.upper), axis=1)]
+    d = np.linalg.norm(Q - q_ref, axis=1)
+    best = Q[np.argsort(d)[:20]]
+    F = arm.fk_batch(best)
+    good = (np.linalg.norm(F[:, :3, 3] - T[:3, 3], axis=1) <= 1e-9) & (
+        np.abs(F[:, :3, :3] - T[:3, :3]).max(axis=(1, 2)) <= 1e-9
+    )
+    if good.any():
+        assert dn <= np.linalg.norm(best[good] - q_ref, axis=1).min() + 1e-9
+    try:
+        qm = solve_numeric(arm, T, q_ref, closed_form=False, tol=1e-12)
+    except SolverError as err:  # its answer-check may refuse an answer whose error is tol to rounding
+        assert "internal error" in str(err)
+    else:
+        assert dn <= np.linalg.norm(qm - q_ref) + slack(arm, qm, T) + 1e-9
+    assert np.linalg.norm(ik.nearest(T, q) - q) <= 1e-8
+    np.testing.assert_array_equal(solve_numeric(arm, T, q_ref), qn)
+
+
+@pytest.mark.parametrize("digits", [11, None])
+def test_near_stretched_poses_are_never_unreachable(rounded, digits):
+    """The issue's case: |q4| ≤ 1e-6 on pybullet's rounding (was Unreachable on up to 48 of 200)."""
+    arm, ik = rounded(digits)
+    rng = np.random.default_rng(18)
+    for _ in range(200):
+        q = rng.uniform(arm.lower, arm.upper)
+        q[3] = rng.uniform(-1e-6, 1e-6)
+        T = arm.fk(q)
+        qn = ik.nearest(T, rng.uniform(arm.lower, arm.upper))
+        assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+        assert ik.intervals(T)
+        assert len(ik.solve_all(T, per_interval=2))
+
+
+def stretched_pose(arm, ik, excess: float) -> np.ndarray:
+    """A pose whose wrist centre is ``excess`` [m] beyond the stretched elbow's reach (or within it, < 0)."""
+    q = np.array([0.3, 0.7, -0.4, 0.0, 0.5, -0.6, 0.2])
+    T = arm.fk(q)
+    S = ik.params.shoulder
+    G = T @ ik.form.Minv
+    W = G[:3, :3] @ ik.params.wrist + G[:3, 3]
+    u = (W - S) / np.linalg.norm(W - S)
+    T = T.copy()
+    T[:3, 3] += (ik._reach[1] + excess - np.linalg.norm(W - S)) * u
+    return T
+
+
+@pytest.mark.parametrize("digits", [11, None])
+def test_unreachable_means_proved(rounded, digits):
+    """Beyond the reach margin: Unreachable, and the numeric IK finds nothing either; inside it: an answer.
+
+    The margin ε (SrsParams.reach_margin) bounds how far |W − S| of a reachable pose can leave
+    the elbow's range; a wrist centre 10 ε + 1 nm beyond is refused with a message that says so,
+    and solve_numeric without the closed form (tolerance 0.1 nm) finds no solution there either
+    (its own proof or NotConverged); ε/2 beyond, exactly at the reach or just within it gives a
+    verified answer or SolverError, never Unreachable.
+    """
+    arm, ik = rounded(digits)
+    eps = ik.params.reach_margin
+    far = stretched_pose(arm, ik, 10 * eps + 1e-9)
+    with pytest.raises(Unreachable, match="proved with the arm's reach margin"):
+        ik.nearest(far, np.zeros(7))
+    assert ik.intervals(far) == []
+    with pytest.raises((Unreachable, SolverError)):
+        solve_numeric(arm, far, np.zeros(7), closed_form=False)
+    for excess in (0.5 * eps, 0.0, -1e-13):
+        T = stretched_pose(arm, ik, excess)
+        try:
+            qn = ik.nearest(T, np.zeros(7))
+        except SolverError:
+            continue
+        assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
