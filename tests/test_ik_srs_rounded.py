@@ -8,6 +8,7 @@ is a known solution), the nominal iiwa 14 (:func:`planner.robots.iiwa14`), a den
 the arm angle over all branches, and the numeric IK without the closed form.
 """
 
+import importlib
 import math
 
 import numpy as np
@@ -183,10 +184,12 @@ def test_near_stretched_poses_are_never_unreachable(rounded, digits):
         q = rng.uniform(arm.lower, arm.upper)
         q[3] = rng.uniform(-1e-6, 1e-6)
         T = arm.fk(q)
-        qn = ik.nearest(T, rng.uniform(arm.lower, arm.upper))
+        q_ref = rng.uniform(arm.lower, arm.upper)
+        qn = ik.nearest(T, q_ref)
         assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
         assert ik.intervals(T)
         assert len(ik.solve_all(T, per_interval=2))
+        np.testing.assert_array_equal(solve_numeric(arm, T, q_ref), qn)  # was Unreachable for 35 of 200
 
 
 def stretched_pose(arm, ik, excess: float) -> np.ndarray:
@@ -227,3 +230,36 @@ def test_unreachable_means_proved(rounded, digits):
         except SolverError:
             continue
         assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+
+
+class _Refusing:
+    """A stand-in closed form whose nearest raises Unreachable (with or without a proof)."""
+
+    def __init__(self, proved: bool):
+        self.proved = proved
+
+    def nearest(self, T, q_ref):
+        err = Unreachable("stand-in: no solution")
+        if self.proved:
+            err.proved = True
+        raise err
+
+
+@pytest.mark.parametrize("proved", [False, True])
+def test_solve_numeric_passes_on_only_a_proved_unreachable(rounded, monkeypatch, proved):
+    """A closed form's Unreachable without a proof is checked by the numeric search; a proved one stands."""
+    analytic_module = importlib.import_module("planner.ik.analytic")  # (planner.ik.analytic: the function)
+    arm, _ = rounded(11)
+    monkeypatch.setattr(analytic_module, "closed_form_of", lambda arm: _Refusing(proved))
+    q = np.array([0.3, -0.5, 0.4, 1e-7, 0.2, 0.6, -0.1])
+    T = arm.fk(q)
+    if proved:
+        with pytest.raises(Unreachable, match="stand-in"):
+            solve_numeric(arm, T, q + 0.1)
+        return
+    qn = solve_numeric(arm, T, q + 0.1)
+    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    far = T.copy()
+    far[:3, 3] *= 3.0  # out of reach: the search finds nothing, and the closed form's verdict stands
+    with pytest.raises(Unreachable):
+        solve_numeric(arm, far, q)

@@ -37,7 +37,12 @@ target (:func:`_certified_unreachable`); otherwise :class:`~planner.errors.NotCo
 
 For a pose target on an arm with a closed form (ARMAR-, Panda- or SRS-like, recognized by
 :func:`planner.ik.analytic` from its joint axes and placements) the exact global nearest
-solution of that solver is used, unless ``closed_form=False``.
+solution of that solver is used, unless ``closed_form=False``. The closed form's
+:class:`~planner.errors.Unreachable` is passed on as it is only when it carries a proof
+(``proved = True``: e.g. :class:`~planner.ik.SrsIK`'s reach test with its margin); any other
+(a verdict on the joint limits, or from the ideal arm of an arm only near its structure) is
+checked by the numeric search from q0 and up to 8 random starts, and stands only when that
+finds no solution.
 """
 
 from __future__ import annotations
@@ -56,6 +61,7 @@ __all__ = ["solve_numeric"]
 _SLOW_ROUND = 5  # patience factor of the second round of starts, run only when the first fails
 _NEAREST_ITER = 200  # most steps of the nearest phase (it stops at a KKT point)
 _CERTIFY_BUDGET = 200_000  # configurations the branch-and-bound certificate may evaluate
+_UNPROVED_RESTARTS = 8  # random starts that check a closed form's Unreachable without a proof
 
 
 class _Problem:
@@ -312,7 +318,9 @@ def solve_numeric(
         Only with a proof: the target position is farther from the first joint than
         the sum of the link lengths (:func:`_reach_bound`), or a branch-and-bound over
         the joint limits excludes the target (:func:`_certified_unreachable`); the
-        message says which, and which joints a solution without limits violates.
+        message says which, and which joints a solution without limits violates. Or the
+        closed form's: passed on when it carries a proof (``proved``), else only when the
+        search from q0 and up to 8 random starts finds no solution either.
     NotConverged
         No in-limit solution was found from q0 and the random restarts, and the target
         is not proved unreachable (e.g. a pose near a singularity whose search stalled).
@@ -328,6 +336,7 @@ def solve_numeric(
     if int(max_iter) < 1 or int(restarts) < 0:
         raise InvalidInput(f"max_iter must be ≥ 1 and restarts ≥ 0, got {max_iter!r}, {restarts!r}")
 
+    verdict = None  # a closed form's Unreachable without a proof: stands if the search finds nothing
     if closed_form and target_arr.shape == (4, 4):
         from planner.ik.analytic import closed_form_of
 
@@ -337,6 +346,11 @@ def solve_numeric(
                 return solver.nearest(target_arr, q0)
             except SolverError:  # its answer failed verification: the numeric search decides
                 pass
+            except Unreachable as err:
+                if getattr(err, "proved", False):
+                    raise
+                verdict = err
+                restarts = min(int(restarts), _UNPROVED_RESTARTS)
 
     prob = _Problem(arm, target_arr)
     kind = "pose" if prob.pose else "position"
@@ -362,7 +376,7 @@ def solve_numeric(
 
     start = np.clip(q0, arm.lower, arm.upper)
     q, err, over = _search(search, arm, start, rng, tol=tol, patience=int(max_iter), restarts=int(restarts))
-    if err > tol:  # slow but steady convergence (near a singularity): the same starts, more patience
+    if err > tol and verdict is None:  # slow but steady convergence (near a singularity): more patience
         rngs.clear()
         patience = _SLOW_ROUND * int(max_iter)
         q, err, over = _search(search, arm, start, rng, tol=tol, patience=patience, restarts=int(restarts))
@@ -370,6 +384,8 @@ def solve_numeric(
         if nearest:
             q = search.nearest(q, q0, tol=tol, max_iter=_NEAREST_ITER)
         return _verified(prob, q, tol)
+    if verdict is not None:
+        raise verdict
     if _certified_unreachable(prob):
         outside = (
             f"; without limits it is reached with {over}: the target is reachable only outside "

@@ -266,7 +266,7 @@ class SrsIK:
                 out.append(q[0, ok[0, :, b], b])
                 exact.append(strict[0, ok[0, :, b], b])
         if not out:
-            raise Unreachable(self.why_unreachable(T))
+            raise self._unreachable(T)
         sols = np.concatenate(out)
         if not len(sols):
             raise SolverError(
@@ -414,7 +414,7 @@ class SrsIK:
                     return fixed[0], b, psi
                 return self._nearest_py(T, ref, w, window=window)
             if code == 0:
-                raise Unreachable(self.why_unreachable(T))
+                raise self._unreachable(T)
             if code == -3:
                 raise SolverError(_NO_CANDIDATE)
             self._refuse(T)  # code -1
@@ -424,7 +424,7 @@ class SrsIK:
         """:meth:`_closed_nearest` in NumPy (the reference of the compiled path)."""
         ps = self.form.setup(T[None])
         if not ps.exists[0]:
-            raise Unreachable(self.why_unreachable(T))
+            raise self._unreachable(T)
         self._near = (
             min(x[1] for x in search.extremes(ps.values[0])),
             1.0 - abs(float(ps.reach[0])),
@@ -435,7 +435,7 @@ class SrsIK:
             lo_w, hi_w = window
             per = [[(max(a, lo_w), min(b, hi_w)) for a, b in ivs if a <= hi_w and b >= lo_w] for ivs in per]
         if not any(per):
-            raise Unreachable(self.why_unreachable(T))
+            raise self._unreachable(T)
         found = search.nearest(self.form, ps, self.lower, self.upper, per, ref, w, window=window, ranked=True)
         for _value, b, psi, q in found[:_CANDIDATES]:
             # a candidate in the widened limits only may not be a solution within the limits:
@@ -586,6 +586,13 @@ class SrsIK:
         return verified_rows(what, T, Q, self._passes, lambda q: self._fk(q[None])[0])
 
     # -- failures -------------------------------------------------------------------
+    def _unreachable(self, T) -> Unreachable:
+        """Return the Unreachable of pose T, ``proved`` True when it is out of reach (by the margin)."""
+        err = Unreachable(self.why_unreachable(T))
+        exists = bool(self.form.setup(np.asarray(T, dtype=float)[None]).exists[0])
+        err.proved = not exists  # type: ignore[attr-defined]
+        return err
+
     def why_unreachable(self, T) -> str:
         """Explain in a sentence why T has no solution: out of reach, or which joint limits."""
         T = as_pose(T)
