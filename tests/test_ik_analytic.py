@@ -7,6 +7,7 @@ from conftest import rtb_urdf
 import planner as pl
 from planner.errors import InvalidInput
 from planner.ik.analytic import analytic, recognize_armar
+from planner.ik.near import NearIK
 from planner.ik.srs import SrsIK
 from planner.robots.arm import Arm
 
@@ -43,10 +44,12 @@ def test_nominal_iiwa_gets_srs_ik(tmp_path):
     assert isinstance(analytic(pl.robots.from_urdf(str(path), tip="tool0")), SrsIK)
 
 
-def test_rtb_iiwa_urdf_is_refused_with_its_offset():
+def test_rtb_iiwa_urdf_gets_the_near_closed_form():
+    """Its 0.436 mm shoulder offset: not exactly SRS (SrsIK refuses it), within NEAR_TOL (NearIK)."""
     arm = pl.robots.from_urdf(rtb_urdf(IIWA), tip="tool0")
     with pytest.raises(InvalidInput, match=r"shoulder offset 0\.00043624 m"):
-        analytic(arm)
+        SrsIK(arm)
+    assert isinstance(analytic(arm), NearIK)
 
 
 def test_other_arms_are_refused_saying_what_they_are(ur5):

@@ -11,6 +11,11 @@ The structure is read from the joint axes and placements (never from names), in 
 3. SRS (:func:`planner.ik.srs.recognize`: spherical shoulder, elbow, spherical wrist, e.g.
    the KUKA iiwa) → :class:`planner.ik.srs.SrsIK`;
 
+4. an arm within 1e-3 (m, rad) of one of these structures — e.g. rtb-data's iiwa 14, whose
+   axes 2–3 sit 0.436 mm off axis 1 — → :class:`planner.ik.near.NearIK`: the closed form of
+   the nearest ideal arm as the seed, every answer polished on the arm to 1e-12 (intervals
+   marked approximate; see :mod:`planner.ik.near` for the tolerance and why);
+
 else :class:`~planner.errors.InvalidInput` saying what each test found. Every solver has
 ``intervals``, ``solve``, ``solve_all``, ``nearest``, ``solve_batch`` and ``follow``.
 """
@@ -103,7 +108,11 @@ def _panda_why(panda, arm) -> str:
 
 
 def structure_of(arm) -> str:
-    """'armar', 'panda' or 'srs': the structure :func:`analytic` recognizes; else InvalidInput."""
+    """Return the structure :func:`analytic` recognizes; else InvalidInput.
+
+    'armar', 'panda' or 'srs' (exact), or 'near-armar', 'near-panda', 'near-srs' (within
+    1e-3 of it, :func:`planner.ik.near.nearest_ideal`).
+    """
     armar, why_armar = _armar_match(arm)
     if armar is not None:
         return "armar"
@@ -112,6 +121,11 @@ def structure_of(arm) -> str:
         return "panda"
     if recognize_srs(arm) is not None:
         return "srs"
+    from planner.ik.near import nearest_ideal
+
+    near, why_near = nearest_ideal(arm)
+    if near is not None:
+        return f"near-{near.kind}"
     n = getattr(arm, "n", None)
     parts = [
         f"not ARMAR-like: {why_armar}",
@@ -119,6 +133,7 @@ def structure_of(arm) -> str:
         if panda is not None
         else "Panda-like not checked (planner.ik.panda is not installed)",
         f"not SRS: {describe_srs(arm)}",
+        f"not near one: {why_near}",
     ]
     raise InvalidInput(
         f"no closed-form IK for {arm!r} ({n} joints): " + "; ".join(parts) + ". Use planner.ik.solve_numeric"
@@ -128,9 +143,16 @@ def structure_of(arm) -> str:
 def analytic(arm):
     """Return the closed-form IK solver of ``arm``: ArmarIK, PandaIK or SrsIK by its structure.
 
-    Raises :class:`InvalidInput` naming the structure found when none matches.
+    For an arm within 1e-3 (m, rad) of one of them, a :class:`planner.ik.near.NearIK` (that
+    structure's closed form of the nearest ideal arm, answers polished on ``arm`` to 1e-12,
+    intervals approximate). Raises :class:`InvalidInput` naming the structure found when
+    none matches.
     """
     kind = structure_of(arm)
+    if kind.startswith("near-"):
+        from planner.ik.near import NearIK
+
+        return NearIK(arm)
     if kind == "armar":
         from planner.ik.armar import ArmarIK
         from planner.robots import armar7

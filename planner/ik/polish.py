@@ -138,6 +138,11 @@ class Polisher:
             return search.nearest(q, np.asarray(q_ref, dtype=float), tol=tol, max_iter=_DESCENT_ITERS)
         return _weighted_descent(search, q, np.asarray(q_ref, dtype=float), w, self.lower, self.upper, tol)
 
+    def smallest_singular_value(self, T: np.ndarray, q: np.ndarray) -> float:
+        """Return σ_min of the pose Jacobian J(q) (6, n) [m or 1 per rad]: 0 at a singular configuration."""
+        _, J = self._search(T).error_jacobian(np.asarray(q, dtype=float))
+        return float(np.linalg.svd(J, compute_uv=False)[-1])
+
     def pose_error(self, T: np.ndarray, Q: np.ndarray) -> np.ndarray:
         """(k,) max(‖Δp‖ [m], max |ΔR|) of each row of Q (k, n) by the arm's Pinocchio FK."""
         Q = np.atleast_2d(Q)

@@ -1,0 +1,559 @@
+"""Closed-form IK for arms near a known structure: the nearest ideal arm's closed form, polished.
+
+Users' URDFs are rarely exact: rtb-data's iiwa 14 puts axes 2–3 0.436 mm off axis 1, other
+files write π/2 as 1.5708. Such an arm is not ARMAR-like, Panda-like or SRS within the
+exact recognizers' 1e-9, but it is within :data:`NEAR_TOL` of one. :func:`nearest_ideal`
+builds the **nearest ideal arm** — the same joints, limits and home pose, with its joint
+axis lines moved onto the structure — and :class:`NearIK` uses that arm's closed form as
+the seed of a Newton polish on the real arm (:class:`planner.ik.polish.Polisher`).
+
+Arms are compared by their joint axis lines at q = 0 (ω_j, p_j) and home pose M, which fix
+the forward kinematics T(q) = e^{ξ1 θ1} ⋯ e^{ξ7 θ7} M (product of exponentials): the
+**deviation** is the largest of the angles ∠(ω_j, ω'_j) [rad], the distances of each
+line's point from the other line [m], and the home poses' position and rotation differences.
+
+The ideal arms:
+
+* SRS — S, the point nearest (least squares) to axes 1–3, W0 likewise for axes 5–7; ω1 and
+  ω3 made perpendicular to ω2 (ω5, ω7 to ω6) by Gram–Schmidt; axes 1–3 through S, 5–7
+  through W0; joint 4 and M unchanged;
+* ARMAR — ``planner.robots.armar7`` with the link lengths read from the lines (the limits
+  must be Table I's);
+* Panda — every joint placement projected onto the modified-DH form Rx(α_j) Tx(a_j)
+  Tz(d_j) of :mod:`planner.ik.panda.structure` (the exact α_j, the zero entries zeroed), the
+  axes onto z, the tip onto Rz(φ) Tz(d_t), the base placement's rotation orthonormalized.
+
+**The tolerance, and why 1 mm / 1 mrad.** A deviation δ moves the hand of a fixed q by at
+most ~Σ_j (δ r_j + δ) ≲ 10 δ for an arm of a metre (r_j the distance of the hand from axis
+j), so the ideal arm's solution of a pose misses it on the real arm by η ≲ 10 δ, and the
+real solution lies about ‖J⁺‖ η from the seed (J the 6 × 7 Jacobian). Newton's method
+(holding the redundancy parameter where it is a joint angle, a square 6 × 6 system) converges
+quadratically from there when Kantorovich's condition h = β² L η ≤ ½ holds (β = ‖J⁻¹‖,
+L ≲ 2 m the Lipschitz constant of J for such an arm): for δ = 1e-3, η ≲ 1e-2 and the basin
+is guaranteed where σ_min(J) ≳ 0.2, i.e. away from singular configurations. Nearer them,
+and for larger deviations, Newton usually still converges (its true basin is far wider than
+Kantorovich's bound) but nothing guarantees it: every answer is therefore checked instead
+(pose error ≤ 1e-12 by the real arm's own forward kinematics, joints within the limits),
+and a seed whose polish fails falls back on the numeric IK. At 1 mm the closed form still
+seeds nearly every pose in its basin (benchmarks/ik_near.md: the rtb-data iiwa); arms
+farther from every structure get the numeric IK (:func:`planner.ik.solve_numeric`).
+
+Intervals are the ideal arm's (:class:`ApproximateIntervals`, ``approximate`` True): the
+real arm's feasible set differs from them by about the solutions' motion ‖J⁺‖ η, near the
+interval ends.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from planner._checks import as_matrix, as_pose, as_vector
+from planner.errors import InvalidInput, SolverError, Unreachable
+from planner.ik.polish import Polisher
+from planner.ik.srs.structure import joint_lines
+from planner.robots.arm import Arm
+from planner.trajectory import Trajectory
+
+__all__ = ["NEAR_TOL", "POSE_TOL", "ApproximateIntervals", "NearIK", "NearStructure", "nearest_ideal"]
+
+NEAR_TOL = 1e-3  # m and rad: the largest deviation from a structure analytic() accepts
+POSE_TOL = 1e-12  # m and rad: every answer of NearIK reproduces its pose this closely ...
+_DEFECT_GAIN = 4.0  # ... plus this many times the pose's defect max |RᵀR − I| (per metre / radian)
+_SAME = 1e-9  # rad: polished rows this close are one answer
+_SINGULAR = 1e-2  # σ_min(J) below this: nearest also tries the local solve from q_ref
+_REF_PATIENCE = 20  # its Newton iterations without halving the error before it stops
+
+
+def _dist(q: np.ndarray, ref: np.ndarray, w) -> float:
+    d = q - ref
+    return float(d @ d) if w is None else float(w @ (d * d))
+
+
+class ApproximateIntervals(list):
+    """A list of (lo, hi) intervals [rad] computed on the ideal arm, not proved for the real one.
+
+    Attributes
+    ----------
+    approximate : bool
+        Always True: the intervals are the nearest ideal arm's (:mod:`planner.ik.near`);
+        the real arm's feasible set differs from them near their ends.
+    source : str
+        Where they come from (``"ideal arm, polished answers"``).
+    """
+
+    approximate = True
+    source = "ideal arm, polished answers"
+
+
+@dataclass(frozen=True)
+class NearStructure:
+    """The nearest ideal arm of a known structure, and how far the arm is from it.
+
+    Attributes
+    ----------
+    kind : str
+        ``"armar"``, ``"panda"`` or ``"srs"``.
+    ideal : Arm
+        The ideal arm: the same joints, limits and home pose, its axis lines on the structure.
+    deviation : float
+        The largest difference of the axis lines and home poses (module docstring) [m, rad].
+    """
+
+    kind: str
+    ideal: Arm
+    deviation: float
+
+
+# -- comparing and building arms -----------------------------------------------------------
+def deviation(arm, other) -> float:
+    """Return how far two 7R arms' axis lines and home poses differ [m and rad] (module docstring)."""
+    om, p, M, _ = joint_lines(arm)
+    om2, p2, M2, _ = joint_lines(other)
+    worst = 0.0
+    for j in range(len(om)):
+        worst = max(worst, math.atan2(float(np.linalg.norm(np.cross(om[j], om2[j]))), float(om[j] @ om2[j])))
+        for a, u, b in ((p[j], om2[j], p2[j]), (p2[j], om[j], p[j])):
+            off = a - b
+            worst = max(worst, float(np.linalg.norm(off - (off @ u) * u)))
+    worst = max(worst, float(np.linalg.norm(M[:3, 3] - M2[:3, 3])))
+    cos = (float(np.trace(M[:3, :3].T @ M2[:3, :3])) - 1.0) / 2.0
+    return max(worst, math.acos(min(max(cos, -1.0), 1.0)))
+
+
+def _orthonormal(R: np.ndarray) -> np.ndarray:
+    """Return the rotation nearest R (3, 3) (polar decomposition)."""
+    U, _, Vt = np.linalg.svd(R)
+    out = U @ Vt
+    if np.linalg.det(out) < 0:
+        U[:, -1] *= -1.0
+        out = U @ Vt
+    return out
+
+
+def _arm_from(arm, placements, axes, tip: np.ndarray) -> Arm:
+    """Build an Arm with these placements (7, 4, 4), axes (7, 3) and tip placement (4, 4).
+
+    The joint names, limits, tip frame name and v_max are ``arm``'s.
+    """
+    model = pin.Model()
+    parent = 0
+    for j in range(arm.n):
+        parent = model.addJoint(
+            parent,
+            pin.JointModelRevoluteUnaligned(np.asarray(axes[j], dtype=float)),
+            pin.SE3(_orthonormal(placements[j][:3, :3]), np.asarray(placements[j][:3, 3], dtype=float)),
+            arm.joint_names[j],
+            np.zeros(1),
+            np.full(1, 1e3),
+            np.array([arm.lower[j]]),
+            np.array([arm.upper[j]]),
+        )
+    frame = pin.Frame(
+        arm.tip, parent, 0, pin.SE3(_orthonormal(tip[:3, :3]), tip[:3, 3].copy()), pin.FrameType.OP_FRAME
+    )
+    model.addFrame(frame)
+    return Arm(model, arm.tip, name=f"{arm.name}-ideal", v_max=arm.v_max)
+
+
+def _from_lines(arm, omega: np.ndarray, points: np.ndarray, home: np.ndarray) -> Arm:
+    """Build the Arm whose joint axis lines at q = 0 are (omega, points) (7, 3), home pose ``home``.
+
+    Every joint frame keeps the base orientation at q = 0 (placements are translations).
+    """
+    placements = np.repeat(np.eye(4)[None], arm.n, 0)
+    prev = np.zeros(3)
+    for j in range(arm.n):
+        placements[j, :3, 3] = points[j] - prev
+        prev = points[j]
+    tip = home.copy()
+    tip[:3, 3] = home[:3, 3] - prev
+    return _arm_from(arm, placements, omega / np.linalg.norm(omega, axis=1, keepdims=True), tip)
+
+
+def _least_squares_point(omega: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Return the point (3,) nearest the lines (points[i], omega[i]) in the sum of squared distances."""
+    A, b = np.zeros((3, 3)), np.zeros(3)
+    for u, p in zip(omega, points, strict=True):
+        P = np.eye(3) - np.outer(u, u)
+        A += P
+        b += P @ p
+    return np.linalg.lstsq(A, b, rcond=None)[0]
+
+
+def _gram(u: np.ndarray, pivot: np.ndarray) -> np.ndarray:
+    v = u - (u @ pivot) * pivot
+    return v / np.linalg.norm(v)
+
+
+def ideal_srs(arm) -> Arm:
+    """Return the nearest ideal SRS arm of a 7R arm (module docstring)."""
+    om, p, M, _ = joint_lines(arm)
+    S = _least_squares_point(om[0:3], p[0:3])
+    W0 = _least_squares_point(om[4:7], p[4:7])
+    omega = om.copy()
+    for a, pivot, c in ((0, 1, 2), (4, 5, 6)):
+        omega[a] = _gram(om[a], om[pivot])
+        omega[c] = _gram(om[c], om[pivot])
+    points = p.copy()
+    points[0:3] = S
+    points[4:7] = W0
+    return _from_lines(arm, omega, points, M)
+
+
+def ideal_armar(arm) -> Arm | None:
+    """Return ``armar7`` with the link lengths read from the arm's lines, or None (no such lengths)."""
+    from planner.ik.analytic import _armar_lengths
+    from planner.robots import armar7
+
+    lengths, _ = _armar_lengths(arm)
+    if lengths is None:
+        return None
+    try:
+        ideal = armar7(**lengths)
+    except InvalidInput:
+        return None
+    if max(np.abs(arm.lower - ideal.lower).max(), np.abs(arm.upper - ideal.upper).max()) > 1e-9:
+        return None  # ArmarIK supports Table I's ranges only
+    return ideal
+
+
+def _rot_x(alpha: float) -> np.ndarray:
+    c, s = math.cos(alpha), math.sin(alpha)
+    return np.array([[1.0, 0.0, 0.0, 0.0], [0.0, c, -s, 0.0], [0.0, s, c, 0.0], [0.0, 0.0, 0.0, 1.0]])
+
+
+def ideal_panda(arm) -> Arm | None:
+    """Return the arm's joint placements projected onto the Panda's modified-DH form, or None.
+
+    None when the arm has no joint axes near its frames' z axes or placements near that
+    form's rotations (module docstring).
+    """
+    from planner.ik.panda import structure as panda
+
+    joints = arm.joints
+    z = np.array([0.0, 0.0, 1.0])
+    if any(not j.revolute or np.abs(np.asarray(j.axis) - z).max() > NEAR_TOL for j in joints):
+        return None
+    placements = [np.array(joints[0].placement, dtype=float)]
+    for j in range(1, 7):
+        alpha = panda._ALPHA[j - 1]
+        M = np.asarray(joints[j].placement, dtype=float)
+        if np.abs(M[:3, :3] - _rot_x(alpha)[:3, :3]).max() > NEAR_TOL:
+            return None
+        t = M[:3, 3]
+        a = 0.0 if panda._ZERO_A[j - 1] else float(t[0])
+        d = 0.0 if panda._ZERO_D[j - 1] else float(-math.sin(alpha) * t[1] + math.cos(alpha) * t[2])
+        X = _rot_x(alpha)
+        X[:3, 3] = [a, -d * math.sin(alpha), d * math.cos(alpha)]
+        placements.append(X)
+    tip = np.asarray(arm.tip_placement, dtype=float)
+    phi = math.atan2(tip[1, 0], tip[0, 0])
+    c, s = math.cos(phi), math.sin(phi)
+    ideal_tip = np.eye(4)
+    ideal_tip[:2, :2] = [[c, -s], [s, c]]
+    ideal_tip[2, 3] = tip[2, 3]
+    return _arm_from(arm, placements, [z] * 7, ideal_tip)
+
+
+def nearest_ideal(arm) -> tuple[NearStructure | None, str]:
+    """Return the known structure nearest ``arm`` when within :data:`NEAR_TOL`, and '' — or None and why not.
+
+    Tried in the order of :func:`planner.ik.analytic` (ARMAR, Panda, SRS); each ideal arm
+    must be recognized exactly by its structure's recognizer.
+    """
+    joints = getattr(arm, "joints", None)
+    if joints is None or len(joints) != 7 or not all(j.revolute for j in joints):
+        return None, "not 7 revolute joints"
+    from planner.ik.analytic import _armar_match, _panda
+    from planner.ik.srs.structure import recognize as recognize_srs
+
+    found = []
+    armar = ideal_armar(arm)
+    if armar is not None and _armar_match(armar)[0] is not None:
+        found.append(("armar", armar))
+    panda_module = _panda()
+    if panda_module is not None:
+        panda = ideal_panda(arm)
+        if panda is not None and panda_module.recognize(panda) is not None:
+            found.append(("panda", panda))
+    srs = ideal_srs(arm)
+    if recognize_srs(srs) is not None:
+        found.append(("srs", srs))
+    near = [(deviation(arm, ideal), kind, ideal) for kind, ideal in found]
+    within = [x for x in near if x[0] <= NEAR_TOL]
+    if not within:
+        if not near:
+            return None, "no ideal ARMAR, Panda or SRS arm can be built from its axes"
+        dev, kind, _ = min(near, key=lambda x: x[0])
+        return None, f"the nearest structure, {kind}, is {dev:.3g} (m, rad) away, beyond {NEAR_TOL:g}"
+    dev, kind, ideal = within[0]
+    return NearStructure(kind, ideal, dev), ""
+
+
+# -- the solver ------------------------------------------------------------------------------
+class NearIK:
+    """Closed-form IK of an arm near a known structure: the ideal arm's answers, polished on the arm.
+
+    Parameters
+    ----------
+    arm : Arm
+        The real arm (its URDF's kinematics and limits).
+    near : NearStructure, optional
+        Its nearest ideal arm (default: :func:`nearest_ideal`; InvalidInput when none is
+        within :data:`NEAR_TOL`).
+
+    Attributes
+    ----------
+    ideal : ArmarIK, PandaIK or SrsIK
+        The closed form of the ideal arm (the seeds).
+    structure : str
+        ``"armar"``, ``"panda"`` or ``"srs"``.
+    deviation : float
+        How far the arm is from the ideal one [m, rad] (:mod:`planner.ik.near`).
+    approximate : bool
+        True: intervals are the ideal arm's (:class:`ApproximateIntervals`).
+
+    Notes
+    -----
+    Every configuration returned reproduces its pose by the real arm's forward kinematics
+    (Pinocchio) to 1e-12 m and 1e-12 in each rotation entry (plus 4× the pose's own defect
+    max |RᵀR − I|) and is within the limits. The redundancy parameter is the ideal solver's:
+    θ1 (ARMAR) and q7 (Panda) are joint angles, held at the requested value while the other
+    six are polished, so ``solve(T, t)`` returns the real arm's solutions at t; the SRS arm
+    angle ψ is not a joint: ``solve(T, ψ)`` returns the real solutions nearest (in the
+    minimum-norm Newton sense) to the ideal arm's at ψ.
+    """
+
+    approximate = True
+
+    def __init__(self, arm, near: NearStructure | None = None):
+        if near is None:
+            near, why = nearest_ideal(arm)
+            if near is None:
+                raise InvalidInput(f"NearIK needs an arm within {NEAR_TOL:g} of a known structure: {why}")
+        from planner.ik.analytic import analytic
+
+        self.arm = arm
+        self.structure = near.kind
+        self.deviation = near.deviation
+        self.ideal_arm = near.ideal
+        self.ideal = analytic(near.ideal)
+        self.lower = np.array(arm.lower, dtype=float)
+        self.upper = np.array(arm.upper, dtype=float)
+        self.lower.setflags(write=False)
+        self.upper.setflags(write=False)
+        self._hold = {"armar": 0, "panda": 6, "srs": None}[near.kind]
+        self._polisher = Polisher(arm)
+        reach = float(sum(np.linalg.norm(j.placement[:3, 3]) for j in arm.joints))
+        self._gain = (
+            _DEFECT_GAIN * (reach + float(np.linalg.norm(arm.tip_placement[:3, 3])) + 1.0),
+            _DEFECT_GAIN,
+        )
+
+    def __repr__(self) -> str:
+        """Return the arm's name, its structure and deviation."""
+        return f"NearIK({self.arm.name!r}, {self.structure}, deviation={self.deviation:.3g})"
+
+    # -- checking and polishing --------------------------------------------------------------
+    def _passes(self, T: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """(k,) True where the row of Q (k, 7) is within the limits and reproduces T to POSE_TOL."""
+        R = T[:3, :3]
+        defect = float(np.abs(R.T @ R - np.eye(3)).max())
+        out = np.zeros(Q.shape[0], dtype=bool)
+        for i, q in enumerate(Q):
+            if not (np.all(np.isfinite(q)) and np.all(q >= self.lower) and np.all(q <= self.upper)):
+                continue
+            F = self.arm._fk(q)
+            pos = float(np.linalg.norm(F[:3, 3] - T[:3, 3]))
+            rot = float(np.abs(F[:3, :3] - R).max())
+            out[i] = pos <= POSE_TOL + self._gain[0] * defect and rot <= POSE_TOL + self._gain[1] * defect
+        return out
+
+    def _polished(self, T: np.ndarray, Q: np.ndarray, *, hold: bool = True) -> np.ndarray:
+        """Return the rows of Q (k, 7) polished on the arm that pass the check, distinct.
+
+        With ``hold``, the parameter joint (θ1, q7) is held at its value.
+        """
+        out: list[np.ndarray] = []
+        for q in np.atleast_2d(Q):
+            if not np.all(np.isfinite(q)):
+                continue
+            p, _ = self._polisher.polish(T, q, hold=self._hold if hold else None)
+            if self._passes(T, p[None])[0] and all(np.abs(p - r).max() > _SAME for r in out):
+                out.append(p)
+        return np.array(out).reshape(-1, 7)
+
+    def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights) -> np.ndarray:
+        """Return the numeric IK's answer from q_ref, polished and checked.
+
+        Its Unreachable (a proof) and NotConverged pass on.
+        """
+        from planner.ik.numeric import solve_numeric
+
+        q = solve_numeric(self.arm, T, q_ref, closed_form=False)
+        q = self._polisher.descend(T, q, q_ref, weights=weights, tol=0.1 * POSE_TOL)
+        fixed = self._polished(T, q[None], hold=False)
+        if not len(fixed):
+            raise SolverError(
+                "NearIK: the numeric IK's answer does not polish to 1e-12 on the arm; "
+                "please report this pose",
+                solver="NearIK",
+            )
+        return fixed[0]
+
+    # -- the interface of the closed forms -----------------------------------------------------
+    def solve(self, T, t) -> np.ndarray:
+        """Return the real arm's solutions at redundancy parameter t: (k, 7).
+
+        The ideal arm's rows at t, each polished (θ1 / q7 held at t; for the SRS arm angle,
+        the minimum-norm Newton from the ideal row), kept when they pass the check.
+        """
+        T = as_pose(T)
+        return self._polished(T, self.ideal.solve(T, t))
+
+    def solve_batch(self, Ts, ts) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorized :meth:`solve`: Ts (N, 4, 4), ts (N,) → q (N, B, 7) (NaN where not ok), ok (N, B)."""
+        Ts = as_matrix(Ts, (-1, 4, 4), "Ts")
+        ts = as_vector(ts, Ts.shape[0], "ts")
+        q, ok = self.ideal.solve_batch(Ts, ts)
+        q, ok = np.array(q, dtype=float), np.array(ok, dtype=bool)
+        for i, b in zip(*np.nonzero(ok), strict=True):
+            p, _ = self._polisher.polish(Ts[i], q[i, b], hold=self._hold)
+            good = bool(self._passes(Ts[i], p[None])[0])
+            ok[i, b] = good
+            q[i, b] = p if good else np.nan
+        q[~ok] = np.nan
+        return q, ok
+
+    def intervals(self, T, *, branch: int | None = None) -> ApproximateIntervals:
+        """Return the ideal arm's feasible parameter intervals, marked approximate.
+
+        An :class:`ApproximateIntervals` of (lo, hi) [rad].
+        """
+        return ApproximateIntervals(self.ideal.intervals(T, branch=branch))
+
+    def branch_intervals(self, T) -> list[ApproximateIntervals]:
+        """Per branch, the ideal arm's intervals, marked approximate (SRS arms only)."""
+        per = getattr(self.ideal, "branch_intervals", None)
+        if per is None:
+            raise AttributeError(f"{type(self.ideal).__name__} has no branch_intervals")
+        return [ApproximateIntervals(ivs) for ivs in per(T)]
+
+    def solve_all(self, T, *, per_interval: int = 9) -> np.ndarray:
+        """Solutions spread over the ideal arm's intervals, each polished and checked: (m, 7).
+
+        Where the ideal arm has no solution the numeric IK decides (its answer alone, or its
+        Unreachable).
+        """
+        T = as_pose(T)
+        try:
+            rows = self.ideal.solve_all(T, per_interval=per_interval)
+        except (Unreachable, SolverError):
+            return self._numeric(T, 0.5 * (self.lower + self.upper), None)[None]
+        out = self._polished(T, rows)
+        if not len(out):
+            return self._numeric(T, rows[0], None)[None]
+        return out
+
+    def nearest(self, T, q_ref, *, weights=None, **options) -> np.ndarray:
+        """Return the solution (7,) nearest to q_ref in Σ w_j (θ_j − r_j)² (weights w ≥ 0, default 1).
+
+        The ideal arm's global nearest (``options`` as its solver takes them, e.g. ``margin``)
+        polished on the arm, then the descent along the arm's own solutions to the locally
+        nearest one (:meth:`planner.ik.polish.Polisher.descend`). Where the ideal arm has no
+        answer, or its polish fails the check, the numeric IK from q_ref decides (so
+        :class:`Unreachable` only with the numeric IK's proof, else NotConverged).
+        """
+        T = as_pose(T)
+        ref = self.arm.check_q(q_ref, "q_ref")
+        w = None if weights is None else as_vector(weights, 7, "weights")
+        if w is not None and np.any(w < 0):
+            raise InvalidInput(f"weights must be ≥ 0, got {w.tolist()}")
+        try:
+            seed = self.ideal.nearest(T, ref, weights=w, **options)
+        except (Unreachable, SolverError):
+            pulled = self._within_reach(T)
+            try:
+                if pulled is None:
+                    raise
+                seed = self.ideal.nearest(pulled, ref, weights=w, **options)
+            except (Unreachable, SolverError):
+                return self._numeric(T, ref, w)
+        p, err = self._polisher.polish(T, seed, hold=self._hold)
+        if err > 1e-10:  # outside the basin with the parameter held: free it
+            p, err = self._polisher.polish(T, seed)
+        p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
+        good = bool(self._passes(T, p[None])[0])
+        if not good or self._polisher.smallest_singular_value(T, p) < _SINGULAR:
+            # near a singular configuration the solutions curve sharply and the ideal arm's seed
+            # may sit on another part of them: the local solve from q_ref competes
+            r, err_r = self._polisher.polish(T, np.clip(ref, self.lower, self.upper), patience=_REF_PATIENCE)
+            if err_r <= 1e-10:
+                r = self._polisher.descend(T, r, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err_r))
+                if self._passes(T, r[None])[0] and (not good or _dist(r, ref, w) < _dist(p, ref, w)):
+                    p, good = r, True
+        if good:
+            return p
+        return self._numeric(T, ref, w)
+
+    def _within_reach(self, T: np.ndarray) -> np.ndarray | None:
+        """Return T moved just within the ideal SRS arm's reach (None: within it, or not SRS).
+
+        Near the stretched elbow the ideal arm's reach differs from the real one's by up to
+        the deviation: the hand is moved along the shoulder–wrist line until its wrist centre
+        is 1e-12 inside the ideal elbow's range, so that the ideal arm's nearest seeds there.
+        """
+        if self.structure != "srs":
+            return None
+        form = self.ideal.form
+        G = T @ form.Minv
+        W = G[:3, :3] @ form.W0 + G[:3, 3]
+        d = float(np.linalg.norm(W - form.S))
+        lo, hi = self.ideal._reach
+        target = min(max(d, lo + 1e-12), hi - 1e-12)
+        if target == d or d == 0.0:
+            return None
+        out = np.array(T, dtype=float)
+        out[:3, 3] += (target - d) * (W - form.S) / d
+        return out
+
+    def follow(self, Ts, *, q0=None, dt: float = 0.01, **options) -> Trajectory:
+        """Return the ideal arm's :meth:`follow` of Ts (N, 4, 4), every sample polished on the arm.
+
+        ``info`` and ``extras`` are the ideal solver's (``info["polished"]`` True); a sample
+        whose polish fails the check raises SolverError.
+        """
+        Ts = as_matrix(Ts, (-1, 4, 4), "Ts")
+        traj = self.ideal.follow(Ts, q0=q0, dt=dt, **options)
+        Q = np.array(traj.q, dtype=float)
+        for i in range(Q.shape[0]):
+            p, _ = self._polisher.polish(Ts[i], Q[i], hold=self._hold)
+            if not self._passes(Ts[i], p[None])[0]:
+                p, _ = self._polisher.polish(Ts[i], Q[i])
+            if not self._passes(Ts[i], p[None])[0]:
+                raise SolverError(
+                    f"NearIK.follow: sample {i} does not polish onto its pose on {self.arm.name}; "
+                    "please report these poses",
+                    solver="NearIK",
+                )
+            Q[i] = p
+        info = dict(traj.info, method=f"NearIK.follow ({self.structure}, polished)", polished=True)
+        return Trajectory(traj.t, Q, arm=self.arm, info=info, extras=traj.extras)
+
+    def arm_angle(self, q) -> tuple[float, int]:
+        """Return the ideal arm's arm angle and branch of q (SRS arms only; approximate)."""
+        angle = getattr(self.ideal, "arm_angle", None)
+        if angle is None:
+            raise AttributeError(f"{type(self.ideal).__name__} has no arm_angle")
+        return angle(q)
+
+    def why_unreachable(self, T) -> str:
+        """Explain, from the ideal arm, why T has no solution (approximate for the real arm)."""
+        return (
+            f"(by the ideal {self.structure} arm, {self.deviation:.3g} from this one) "
+            + self.ideal.why_unreachable(T)
+        )
