@@ -346,10 +346,10 @@ def solve_numeric(
                 return solver.nearest(target_arr, q0)
             except SolverError:  # its answer failed verification: the numeric search decides
                 pass
-            except Unreachable as err:
-                if getattr(err, "proved", False):
+            except Unreachable as refusal:
+                if getattr(refusal, "proved", False):
                     raise
-                verdict = err
+                verdict = refusal
                 restarts = min(int(restarts), _UNPROVED_RESTARTS)
 
     prob = _Problem(arm, target_arr)
