@@ -64,8 +64,22 @@ NEAR_TOL = 1e-3  # m and rad: the largest deviation from a structure analytic() 
 POSE_TOL = 1e-12  # m and rad: every answer of NearIK reproduces its pose this closely ...
 _DEFECT_GAIN = 4.0  # ... plus this many times the pose's defect max |RᵀR − I| (per metre / radian)
 _SAME = 1e-9  # rad: polished rows this close are one answer
-_SINGULAR = 1e-2  # σ_min(J) below this: nearest also tries the local solve from q_ref
+_SINGULAR = 1e-2  # _singularity below this: nearest also tries the local solve from q_ref
 _REF_PATIENCE = 20  # its Newton iterations without halving the error before it stops
+
+
+def _plain(x, n: int) -> np.ndarray | None:
+    """Return x when it is already a finite float64 ndarray of shape (n,), else None (to be checked)."""
+    if type(x) is np.ndarray and x.shape == (n,) and x.dtype == np.float64 and np.isfinite(x).all():
+        return x
+    return None
+
+
+def _pose(T) -> np.ndarray:
+    """Return T (4, 4) as floats: a float64 ndarray as it is (the ideal solver checks it), else as_pose."""
+    if type(T) is np.ndarray and T.shape == (4, 4) and T.dtype == np.float64:
+        return T
+    return as_pose(T)
 
 
 def _dist(q: np.ndarray, ref: np.ndarray, w) -> float:
@@ -412,7 +426,7 @@ class NearIK:
         The ideal arm's rows at t, each polished (θ1 / q7 held at t; for the SRS arm angle,
         the minimum-norm Newton from the ideal row), kept when they pass the check.
         """
-        T = as_pose(T)
+        T = _pose(T)
         return self._polished(T, self.ideal.solve(T, t))
 
     def solve_batch(self, Ts, ts) -> tuple[np.ndarray, np.ndarray]:
@@ -449,7 +463,7 @@ class NearIK:
         Where the ideal arm has no solution the numeric IK decides (its answer alone, or its
         Unreachable).
         """
-        T = as_pose(T)
+        T = _pose(T)
         try:
             rows = self.ideal.solve_all(T, per_interval=per_interval)
         except (Unreachable, SolverError):
@@ -468,8 +482,8 @@ class NearIK:
         answer, or its polish fails the check, the numeric IK from q_ref decides (so
         :class:`Unreachable` only with the numeric IK's proof, else NotConverged).
         """
-        T = as_pose(T)
-        ref = self.arm.check_q(q_ref, "q_ref")
+        T = _pose(T)
+        ref = _plain(q_ref, 7) if _plain(q_ref, 7) is not None else self.arm.check_q(q_ref, "q_ref")
         w = None if weights is None else as_vector(weights, 7, "weights")
         if w is not None and np.any(w < 0):
             raise InvalidInput(f"weights must be ≥ 0, got {w.tolist()}")
@@ -488,7 +502,7 @@ class NearIK:
             p, err = self._polisher.polish(T, seed)
         p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
         good = bool(self._passes(T, p[None])[0])
-        if not good or self._polisher.smallest_singular_value(T, p) < _SINGULAR:
+        if not good or self._singularity(T, p) < _SINGULAR:
             # near a singular configuration the solutions curve sharply and the ideal arm's seed
             # may sit on another part of them: the local solve from q_ref competes
             r, err_r = self._polisher.polish(T, np.clip(ref, self.lower, self.upper), patience=_REF_PATIENCE)
@@ -499,6 +513,17 @@ class NearIK:
         if good:
             return p
         return self._numeric(T, ref, w)
+
+    def _singularity(self, T: np.ndarray, q: np.ndarray) -> float:
+        """Return how near q is to a singular configuration: 0 at one.
+
+        The SRS closed form's min |sin| of θ2, θ4, θ6 from their singular values
+        (``SrsIK._singularity``), else σ_min of the arm's pose Jacobian.
+        """
+        measure = getattr(self.ideal, "_singularity", None)
+        if measure is not None:
+            return float(measure(q))
+        return self._polisher.smallest_singular_value(T, q)
 
     def _within_reach(self, T: np.ndarray) -> np.ndarray | None:
         """Return T moved just within the ideal SRS arm's reach (None: within it, or not SRS).
