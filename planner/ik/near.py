@@ -66,6 +66,8 @@ _DEFECT_GAIN = 4.0  # ... plus this many times the pose's defect max |RᵀR − 
 _SAME = 1e-9  # rad: polished rows this close are one answer
 _SINGULAR = 1e-2  # _singularity below this: nearest also tries the local solve from q_ref
 _REF_PATIENCE = 20  # its Newton iterations without halving the error before it stops
+_SPREAD = 5  # ideal solutions per interval and branch that seed nearest when its first seed fails
+_STARTS = 8  # ... of which the nearest this many are refined
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -478,41 +480,76 @@ class NearIK:
 
         The ideal arm's global nearest (``options`` as its solver takes them, e.g. ``margin``)
         polished on the arm, then the descent along the arm's own solutions to the locally
-        nearest one (:meth:`planner.ik.polish.Polisher.descend`). Where the ideal arm has no
-        answer, or its polish fails the check, the numeric IK from q_ref decides (so
-        :class:`Unreachable` only with the numeric IK's proof, else NotConverged).
+        nearest one (:meth:`planner.ik.polish.Polisher.descend`). Where that fails the check
+        (the ideal answer's counterpart lies outside the limits, or the ideal arm has none:
+        near its reach, an SRS pose is moved just within it), or lies near a singular
+        configuration, more seeds compete: the ideal arm's solutions spread over its intervals
+        (:meth:`solve_all`'s, the nearest few refined) and the local solve from q_ref; the
+        nearest that passes is returned. With none, the numeric IK decides
+        (:class:`Unreachable` only with its proof, else NotConverged).
         """
         T = _pose(T)
         ref = _plain(q_ref, 7) if _plain(q_ref, 7) is not None else self.arm.check_q(q_ref, "q_ref")
         w = None if weights is None else as_vector(weights, 7, "weights")
         if w is not None and np.any(w < 0):
             raise InvalidInput(f"weights must be ≥ 0, got {w.tolist()}")
+        target = T
         try:
             seed = self.ideal.nearest(T, ref, weights=w, **options)
         except (Unreachable, SolverError):
             pulled = self._within_reach(T)
+            seed = None
+            if pulled is not None:
+                target = pulled
+                try:
+                    seed = self.ideal.nearest(pulled, ref, weights=w, **options)
+                except (Unreachable, SolverError):
+                    seed = None
+        best = None if seed is None else self._refine(T, seed, ref, w)
+        if best is not None and self._singularity(T, best) >= _SINGULAR:
+            return best
+        # the other seeds: the ideal arm's solutions over its intervals (near the stretched elbow
+        # also at the poses of other elbow angles), polished; the nearest few refined
+        found = [] if best is None else [best]
+        seeds = []
+        for pose in [target, *self._elbow_poses(T)]:
             try:
-                if pulled is None:
-                    raise
-                seed = self.ideal.nearest(pulled, ref, weights=w, **options)
+                seeds.append(self.ideal.solve_all(pose, per_interval=_SPREAD))
             except (Unreachable, SolverError):
-                return self._numeric(T, ref, w)
+                continue
+        polished = []
+        for x in np.concatenate(seeds) if seeds else np.zeros((0, 7)):
+            p, err = self._polisher.polish(T, x, hold=self._hold)
+            if err > 1e-10:
+                p, err = self._polisher.polish(T, x)
+            if err <= 1e-10:
+                polished.append((_dist(p, ref, w), p, err))
+        polished.sort(key=lambda c: c[0])
+        for _d, p, err in polished[:_STARTS]:
+            p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
+            if self._passes(T, p[None])[0]:
+                found.append(p)
+        r, err_r = self._polisher.polish(T, np.clip(ref, self.lower, self.upper), patience=_REF_PATIENCE)
+        if err_r <= 1e-10:
+            r = self._polisher.descend(T, r, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err_r))
+            if self._passes(T, r[None])[0]:
+                found.append(r)
+        if found:
+            return min(found, key=lambda x: _dist(x, ref, w))
+        return self._numeric(T, ref, w)
+
+    def _refine(self, T: np.ndarray, seed: np.ndarray, ref: np.ndarray, w) -> np.ndarray | None:
+        """Return the seed polished (the parameter held, else free) and descended toward ref, or None.
+
+        None when the result fails the check (:meth:`_passes`).
+        """
         p, err = self._polisher.polish(T, seed, hold=self._hold)
         if err > 1e-10:  # outside the basin with the parameter held: free it
             p, err = self._polisher.polish(T, seed)
+        if err > 1e-10:
+            return None
         p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
-        good = bool(self._passes(T, p[None])[0])
-        if not good or self._singularity(T, p) < _SINGULAR:
-            # near a singular configuration the solutions curve sharply and the ideal arm's seed
-            # may sit on another part of them: the local solve from q_ref competes
-            r, err_r = self._polisher.polish(T, np.clip(ref, self.lower, self.upper), patience=_REF_PATIENCE)
-            if err_r <= 1e-10:
-                r = self._polisher.descend(T, r, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err_r))
-                if self._passes(T, r[None])[0] and (not good or _dist(r, ref, w) < _dist(p, ref, w)):
-                    p, good = r, True
-        if good:
-            return p
-        return self._numeric(T, ref, w)
+        return p if self._passes(T, p[None])[0] else None
 
     def _singularity(self, T: np.ndarray, q: np.ndarray) -> float:
         """Return how near q is to a singular configuration: 0 at one.
@@ -524,6 +561,37 @@ class NearIK:
         if measure is not None:
             return float(measure(q))
         return self._polisher.smallest_singular_value(T, q)
+
+    def _elbow_poses(self, T: np.ndarray) -> list[np.ndarray]:
+        """Return T with its wrist centre moved to the ideal SRS arm's reach at a few elbow angles.
+
+        Near the stretched elbow an arm off SRS by δ does not keep θ4 along its self-motion
+        (its shoulder point moves by up to ~2δ), so its solutions spread over elbow angles
+        |θ4 − θ4*| ≲ b = 2 √(4δ/c) (c = l_u l_f / (2 (l_u + l_f)), θ4* stretched), which
+        the ideal arm reaches only at other wrist distances: the hand moved along the
+        shoulder–wrist line to the ideal reach at 6 elbow angles across that band, each a
+        seed. Empty away from the band, and for the other structures.
+        """
+        if self.structure != "srs":
+            return []
+        form = self.ideal.form
+        G = T @ form.Minv
+        W = G[:3, :3] @ form.W0 + G[:3, 3]
+        v = W - form.S
+        d = float(np.linalg.norm(v))
+        p = self.ideal.params
+        c = p.upper_arm * p.forearm / (2.0 * (p.upper_arm + p.forearm))
+        band = min(2.0 * math.sqrt(4.0 * self.deviation / c), 0.5)
+        reach = (form._K0 - 0.5 * d * d) / form._rho4  # −1 at the stretched elbow
+        if not (d > 0.0 and reach <= -math.cos(band)):
+            return []
+        out = []
+        for bend in np.linspace(0.0, band, 6):
+            target = math.sqrt(max(2.0 * (form._K0 + form._rho4 * math.cos(bend)), 0.0)) - 1e-12
+            pose = np.array(T, dtype=float)
+            pose[:3, 3] += (target - d) * v / d
+            out.append(pose)
+        return out
 
     def _within_reach(self, T: np.ndarray) -> np.ndarray | None:
         """Return T moved just within the ideal SRS arm's reach (None: within it, or not SRS).
