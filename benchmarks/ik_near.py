@@ -103,7 +103,14 @@ def main() -> None:
         dn = float(np.linalg.norm(qn - q_ref))
         for acc, other in zip((num, lm), others, strict=True):
             if other is not None:
-                acc["no_farther"] += dn <= float(np.linalg.norm(other - q_ref)) + 1e-9
+                ahead = dn - float(np.linalg.norm(other - q_ref))  # > 0: the other answer is closer
+                acc["no_farther"] += ahead <= 1e-9
+                if ahead > 1e-9:  # still closer once polished onto the pose (1e-12)? a solution NearIK missed
+                    exact, err = ik._polisher.polish(T, other)
+                    missed = dn - float(np.linalg.norm(exact - q_ref))
+                    if err <= 1e-12 and missed > 1e-9:
+                        acc["missed"] = acc.get("missed", 0) + 1
+                        acc["ahead"] = max(acc.get("ahead", 0.0), missed)
         counts["success"] += 1
         err = pose_error(arm, qn, T)
         worst_err = max(worst_err, err)
@@ -122,7 +129,9 @@ def main() -> None:
         except pl.errors.PlannerError:
             continue
         residual.append(pose_error(arm, seed, T))
-        motion.append(float(np.abs(ik.nearest(T, q_ref) - seed).max()))
+        polished, err = ik._polisher.polish(T, seed)  # Newton alone, from the seed
+        if err <= 1e-12:
+            motion.append(float(np.abs(polished - seed).max()))
     residual_a, motion_a = np.array(residual), np.array(motion)
     med = 1e6 * float(np.median(times))
     lines = [
@@ -139,8 +148,9 @@ def main() -> None:
         f"{fallbacks['numeric']}",
         f"- the seeds ({residual_a.size} poses): the ideal arm's nearest misses the pose on this arm by "
         f"{np.median(residual_a):.2e} median, {residual_a.max():.2e} at most (position m / rotation entry); "
-        f"the polish and descent move it by {np.median(motion_a):.2e} rad median, "
-        f"{motion_a.max():.2e} at most (largest joint change)",
+        f"Newton alone ({motion_a.size} converged to 1e-12) moves it by {np.median(motion_a):.2e} rad "
+        f"median, {np.percentile(motion_a, 99):.2e} at the 99th percentile, {motion_a.max():.2e} at most "
+        "(largest joint change)",
     ]
     if failures:
         lines += ["- failures:"] + [f"  - {f}" for f in failures[:10]]
@@ -166,7 +176,13 @@ def main() -> None:
         f"Ratios of medians: NearIK / numeric {med / (1e6 * float(np.median(num['times']))):.2f}"
         + (f", NearIK / ik_LM {med / (1e6 * float(np.median(lm['times']))):.2f}" if ik_lm is not None else "")
         + ". The numeric IK and ik_LM return a solution near their seed q_ref (a local answer), "
-        "NearIK the polished global nearest of the ideal arm.",
+        "NearIK the polished nearest of the ideal arm's global one. Where their answer was closer to "
+        "q_ref it was polished onto the pose (Newton on this arm to 1e-12) and compared again: still "
+        f"closer, i.e. a solution NearIK's seeds missed, on {num.get('missed', 0)} poses (numeric IK, by "
+        f"at most {num.get('ahead', 0.0):.1e} rad) and {lm.get('missed', 0)} (ik_LM, at most "
+        f"{lm.get('ahead', 0.0):.1e} rad); the other closer answers owed it to their pose tolerance "
+        "(near singular configurations a tolerance lets joints move far: docs/closed_forms.md). "
+        "NearIK's nearest is not proved global.",
         "",
         f"Machine: 2 cores, shared with other jobs; load average {load0[0]:.2f} before, "
         f"{load1[0]:.2f} after.",

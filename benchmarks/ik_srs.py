@@ -177,7 +177,8 @@ def main() -> None:
         "# SrsIK on the KUKA iiwa 14 (nominal SRS geometry)",
         "",
         f"`python benchmarks/ik_srs.py --poses {n}` ({path_note}). The rtb-data URDF's",
-        "0.436 mm shoulder offset is removed (it is not exactly SRS; `analytic()` refuses it).",
+        "0.436 mm shoulder offset is removed (it is not exactly SRS; `analytic()` gives it NearIK, "
+        "benchmarks/ik_near.md).",
         "",
         f"- {n} random in-limit q, random in-limit q_ref: `nearest(fk(q), q_ref)` succeeded "
         f"{counts['success']}/{n}; pose ≤ 1e-9: {counts['pose']}/{n} (worst {worst_err:.2e}); "

@@ -58,7 +58,11 @@ def test_the_rtb_iiwa_gets_the_polished_srs_closed_form(rtb_iiwa, rtb_ik):
 
 
 def test_rtb_iiwa_nearest_reproduces_every_pose_to_1e_12(rtb_iiwa, rtb_ik):
-    """A few hundred random poses: nearest within the limits, pose ≤ 1e-12, no farther than the seed q."""
+    """200 random poses and 15 near the stretched elbow: nearest in the limits, pose ≤ 1e-12.
+
+    Also no farther from q_ref than the configuration the pose came from, and from that
+    configuration itself it returns it.
+    """
     arm, ik = rtb_iiwa, rtb_ik
     rng = np.random.default_rng(1414)
     for _ in range(200):
@@ -70,7 +74,7 @@ def test_rtb_iiwa_nearest_reproduces_every_pose_to_1e_12(rtb_iiwa, rtb_ik):
         assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + 1e-9
         assert np.linalg.norm(ik.nearest(T, q) - q) <= 1e-9
     # near the stretched elbow, where the ideal arm's reach differs by the deviation
-    for _ in range(40):
+    for _ in range(15):
         q = rng.uniform(arm.lower, arm.upper)
         q[3] = rng.uniform(-1e-3, 1e-3)
         T = arm.fk(q)

@@ -66,8 +66,10 @@ _DEFECT_GAIN = 4.0  # ... plus this many times the pose's defect max |RᵀR − 
 _SAME = 1e-9  # rad: polished rows this close are one answer
 _SINGULAR = 1e-2  # _singularity below this: nearest also tries the local solve from q_ref
 _REF_PATIENCE = 20  # its Newton iterations without halving the error before it stops
-_SPREAD = 5  # ideal solutions per interval and branch that seed nearest when its first seed fails
-_STARTS = 8  # ... of which the nearest this many are refined
+_GRID = 24  # values of the redundancy parameter that seed nearest when its first seed is doubtful
+_POLISHED = 24  # ... of whose solutions the nearest this many are polished
+_STARTS = 8  # ... and of those the nearest this many descended
+_BENDS = 5  # elbow angles across the stretched elbow's band that seed it there
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -483,13 +485,17 @@ class NearIK:
         nearest one (:meth:`planner.ik.polish.Polisher.descend`). Where that fails the check
         (the ideal answer's counterpart lies outside the limits, or the ideal arm has none:
         near its reach, an SRS pose is moved just within it), or lies near a singular
-        configuration, more seeds compete: the ideal arm's solutions spread over its intervals
-        (:meth:`solve_all`'s, the nearest few refined) and the local solve from q_ref; the
+        configuration or within the stretched elbow's band (:meth:`_doubtful`), more seeds
+        compete: the ideal arm's solutions on a grid of its redundancy parameter (the nearest
+        polished, the nearest of those descended) and the local solve from q_ref; the
         nearest that passes is returned. With none, the numeric IK decides
-        (:class:`Unreachable` only with its proof, else NotConverged).
+        (:class:`Unreachable` only with its proof, else NotConverged). The answer is the
+        real arm's locally nearest solution from the best seed, not proved its global nearest
+        (benchmarks/ik_near.md counts how often the numeric IK's local answer was nearer).
         """
         T = _pose(T)
-        ref = _plain(q_ref, 7) if _plain(q_ref, 7) is not None else self.arm.check_q(q_ref, "q_ref")
+        plain = _plain(q_ref, 7)
+        ref = self.arm.check_q(q_ref, "q_ref") if plain is None else plain
         w = None if weights is None else as_vector(weights, 7, "weights")
         if w is not None and np.any(w < 0):
             raise InvalidInput(f"weights must be ≥ 0, got {w.tolist()}")
@@ -506,19 +512,25 @@ class NearIK:
                 except (Unreachable, SolverError):
                     seed = None
         best = None if seed is None else self._refine(T, seed, ref, w)
-        if best is not None and self._singularity(T, best) >= _SINGULAR:
+        if best is not None and not self._doubtful(T, best):
             return best
-        # the other seeds: the ideal arm's solutions over its intervals (near the stretched elbow
-        # also at the poses of other elbow angles), polished; the nearest few refined
+        # the other seeds: the ideal arm's solutions on a grid of its redundancy parameter (near
+        # the stretched elbow also at the poses of other elbow angles), the nearest polished,
+        # the nearest of those descended
         found = [] if best is None else [best]
-        seeds = []
+        grid = self._grid()
+        rows = []
         for pose in [target, *self._elbow_poses(T)]:
-            try:
-                seeds.append(self.ideal.solve_all(pose, per_interval=_SPREAD))
-            except (Unreachable, SolverError):
-                continue
+            for t in grid:  # one pose at many parameters: its coefficients are reused
+                try:
+                    rows.append(self.ideal.solve(pose, float(t)))
+                except (InvalidInput, SolverError):
+                    continue
+        seeds = np.concatenate(rows) if rows else np.zeros((0, 7))
+        gap = (seeds - ref) ** 2
+        seeds = seeds[np.argsort(gap.sum(1) if w is None else gap @ w)[:_POLISHED]]
         polished = []
-        for x in np.concatenate(seeds) if seeds else np.zeros((0, 7)):
+        for x in seeds:
             p, err = self._polisher.polish(T, x, hold=self._hold)
             if err > 1e-10:
                 p, err = self._polisher.polish(T, x)
@@ -529,14 +541,29 @@ class NearIK:
             p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
             if self._passes(T, p[None])[0]:
                 found.append(p)
-        r, err_r = self._polisher.polish(T, np.clip(ref, self.lower, self.upper), patience=_REF_PATIENCE)
-        if err_r <= 1e-10:
-            r = self._polisher.descend(T, r, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err_r))
-            if self._passes(T, r[None])[0]:
-                found.append(r)
+        local = self._from_ref(T, ref, w)
+        if local is not None:
+            found.append(local)
         if found:
             return min(found, key=lambda x: _dist(x, ref, w))
         return self._numeric(T, ref, w)
+
+    def _grid(self) -> np.ndarray:
+        """Return the redundancy parameter's grid of the fallback seeds (:data:`_GRID` values).
+
+        The arm angle over [−π, π) (SRS), θ1 or q7 over its limits (ARMAR, Panda).
+        """
+        if self._hold is None:
+            return np.linspace(-math.pi, math.pi, _GRID, endpoint=False)
+        return np.linspace(self.lower[self._hold], self.upper[self._hold], _GRID)
+
+    def _from_ref(self, T: np.ndarray, ref: np.ndarray, w) -> np.ndarray | None:
+        """Return the local solve from ref (Newton within the limits, then the descent), or None."""
+        r, err = self._polisher.polish(T, np.clip(ref, self.lower, self.upper), patience=_REF_PATIENCE)
+        if err > 1e-10:
+            return None
+        r = self._polisher.descend(T, r, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
+        return r if self._passes(T, r[None])[0] else None
 
     def _refine(self, T: np.ndarray, seed: np.ndarray, ref: np.ndarray, w) -> np.ndarray | None:
         """Return the seed polished (the parameter held, else free) and descended toward ref, or None.
@@ -550,6 +577,14 @@ class NearIK:
             return None
         p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
         return p if self._passes(T, p[None])[0] else None
+
+    def _doubtful(self, T: np.ndarray, q: np.ndarray) -> bool:
+        """Return whether the polished ideal answer q may not be the real arm's nearest.
+
+        Near a singular configuration (:meth:`_singularity` < 1e-2), or within the stretched
+        elbow's band (:meth:`_elbow_poses`).
+        """
+        return self._singularity(T, q) < _SINGULAR or bool(self._elbow_poses(T))
 
     def _singularity(self, T: np.ndarray, q: np.ndarray) -> float:
         """Return how near q is to a singular configuration: 0 at one.
@@ -569,7 +604,7 @@ class NearIK:
         (its shoulder point moves by up to ~2δ), so its solutions spread over elbow angles
         |θ4 − θ4*| ≲ b = 2 √(4δ/c) (c = l_u l_f / (2 (l_u + l_f)), θ4* stretched), which
         the ideal arm reaches only at other wrist distances: the hand moved along the
-        shoulder–wrist line to the ideal reach at 6 elbow angles across that band, each a
+        shoulder–wrist line to the ideal reach at 5 elbow angles across that band, each a
         seed. Empty away from the band, and for the other structures.
         """
         if self.structure != "srs":
@@ -586,7 +621,7 @@ class NearIK:
         if not (d > 0.0 and reach <= -math.cos(band)):
             return []
         out = []
-        for bend in np.linspace(0.0, band, 6):
+        for bend in np.linspace(0.0, band, _BENDS):
             target = math.sqrt(max(2.0 * (form._K0 + form._rho4 * math.cos(bend)), 0.0)) - 1e-12
             pose = np.array(T, dtype=float)
             pose[:3, 3] += (target - d) * v / d

@@ -22,8 +22,9 @@ Position limits ±170°, ±120°, ±170°, ±120°, ±170°, ±120°, ±175° (b
 
 These are the nominal models, on which the arm-angle closed form is exact. Some URDFs
 in circulation differ from them: rtb-data's ``lbr_iiwa_14_r820.urdf`` puts axes 2–4
-0.436 mm off axis 1, so its axes 1–3 do not meet and it is not an SRS arm (it gets the
-numeric IK); :func:`iiwa14` is that URDF without the offset.
+0.436 mm off axis 1, so its axes 1–3 do not meet and it is not exactly an SRS arm
+(:func:`planner.ik.analytic` gives it :class:`planner.ik.near.NearIK`, the nearest SRS arm's
+closed form polished on it); :func:`iiwa14` is that URDF without the offset.
 """
 
 from __future__ import annotations
