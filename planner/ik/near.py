@@ -64,12 +64,13 @@ NEAR_TOL = 1e-3  # m and rad: the largest deviation from a structure analytic() 
 POSE_TOL = 1e-12  # m and rad: every answer of NearIK reproduces its pose this closely ...
 _DEFECT_GAIN = 4.0  # ... plus this many times the pose's defect max |RᵀR − I| (per metre / radian)
 _SAME = 1e-9  # rad: polished rows this close are one answer
+_POLISHED_TOL = 0.5 * POSE_TOL  # ‖e‖ [m, rad] a polished seed must reach before its descent
 _SINGULAR = 1e-2  # _singularity below this: nearest also tries the local solve from q_ref
 _REF_PATIENCE = 20  # its Newton iterations without halving the error before it stops
 _GRID = 24  # values of the redundancy parameter that seed nearest when its first seed is doubtful
-_POLISHED = 24  # ... of whose solutions the nearest this many are polished
+_POLISHED = 24  # ... of whose solutions the nearest are polished until this many reach the pose
 _STARTS = 8  # ... and of those the nearest this many descended
-_BENDS = 5  # elbow angles across the stretched elbow's band that seed it there
+_BENDS = 6  # elbow angles across the stretched elbow's band that seed it there
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -486,8 +487,9 @@ class NearIK:
         (the ideal answer's counterpart lies outside the limits, or the ideal arm has none:
         near its reach, an SRS pose is moved just within it), or lies near a singular
         configuration or within the stretched elbow's band (:meth:`_doubtful`), more seeds
-        compete: the ideal arm's solutions on a grid of its redundancy parameter (the nearest
-        polished, the nearest of those descended) and the local solve from q_ref; the
+        compete: the ideal arm's solutions on a grid of its redundancy parameter and at its
+        intervals' ends and middles (the nearest polished, the nearest of those descended) and
+        the local solve from q_ref; the
         nearest that passes is returned. With none, the numeric IK decides
         (:class:`Unreachable` only with its proof, else NotConverged). The answer is the
         real arm's locally nearest solution from the best seed, not proved its global nearest
@@ -514,28 +516,34 @@ class NearIK:
         best = None if seed is None else self._refine(T, seed, ref, w)
         if best is not None and not self._doubtful(T, best):
             return best
-        # the other seeds: the ideal arm's solutions on a grid of its redundancy parameter (near
-        # the stretched elbow also at the poses of other elbow angles), the nearest polished,
-        # the nearest of those descended
+        # the other seeds: the ideal arm's solutions on a grid of its redundancy parameter and at
+        # its intervals' ends and middles (near the stretched elbow also at the poses of other
+        # elbow angles), the nearest polished, the nearest of those descended
         found = [] if best is None else [best]
         grid = self._grid()
         rows = []
         for pose in [target, *self._elbow_poses(T)]:
-            for t in grid:  # one pose at many parameters: its coefficients are reused
+            try:  # the grid, and every feasible interval's ends and middle (narrow ones included)
+                ivs = self.ideal.intervals(pose)
+            except (InvalidInput, SolverError):
+                continue
+            ends = [x for lo, hi in ivs for x in (lo, 0.5 * (lo + hi), hi)]
+            for t in np.concatenate([grid, ends]):  # one pose at many parameters: coefficients reused
                 try:
                     rows.append(self.ideal.solve(pose, float(t)))
                 except (InvalidInput, SolverError):
                     continue
         seeds = np.concatenate(rows) if rows else np.zeros((0, 7))
         gap = (seeds - ref) ** 2
-        seeds = seeds[np.argsort(gap.sum(1) if w is None else gap @ w)[:_POLISHED]]
+        seeds = seeds[np.argsort(gap.sum(1) if w is None else gap @ w)]
         polished = []
-        for x in seeds:
-            p, err = self._polisher.polish(T, x, hold=self._hold)
-            if err > 1e-10:
-                p, err = self._polisher.polish(T, x)
-            if err <= 1e-10:
+        for x in seeds:  # nearest first, until enough polish onto the pose (the ideal arm's
+            # nearest rows may have no counterpart: beyond this arm's reach there, they stall)
+            p, err = self._polish(T, x)
+            if err <= _POLISHED_TOL:
                 polished.append((_dist(p, ref, w), p, err))
+                if len(polished) >= _POLISHED:
+                    break
         polished.sort(key=lambda c: c[0])
         for _d, p, err in polished[:_STARTS]:
             p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
@@ -560,7 +568,7 @@ class NearIK:
     def _from_ref(self, T: np.ndarray, ref: np.ndarray, w) -> np.ndarray | None:
         """Return the local solve from ref (Newton within the limits, then the descent), or None."""
         r, err = self._polisher.polish(T, np.clip(ref, self.lower, self.upper), patience=_REF_PATIENCE)
-        if err > 1e-10:
+        if err > _POLISHED_TOL:
             return None
         r = self._polisher.descend(T, r, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
         return r if self._passes(T, r[None])[0] else None
@@ -570,13 +578,24 @@ class NearIK:
 
         None when the result fails the check (:meth:`_passes`).
         """
-        p, err = self._polisher.polish(T, seed, hold=self._hold)
-        if err > 1e-10:  # outside the basin with the parameter held: free it
-            p, err = self._polisher.polish(T, seed)
-        if err > 1e-10:
+        p, err = self._polish(T, seed)
+        if err > _POLISHED_TOL:
             return None
         p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
         return p if self._passes(T, p[None])[0] else None
+
+    def _polish(self, T: np.ndarray, seed: np.ndarray) -> tuple[np.ndarray, float]:
+        """Return Newton's polish of seed on the arm, (q, ‖e‖).
+
+        The parameter joint held first; free when that misses :data:`_POLISHED_TOL`; then, near a
+        singular configuration where Newton slows down, with more patience.
+        """
+        p, err = self._polisher.polish(T, seed, hold=self._hold)
+        if err > _POLISHED_TOL:  # outside the basin with the parameter held: free it
+            p, err = self._polisher.polish(T, seed)
+        if _POLISHED_TOL < err <= 1e-8:  # converging, slowly (near a singular configuration)
+            p, err = self._polisher.polish(T, p, patience=_REF_PATIENCE)
+        return p, err
 
     def _doubtful(self, T: np.ndarray, q: np.ndarray) -> bool:
         """Return whether the polished ideal answer q may not be the real arm's nearest.
