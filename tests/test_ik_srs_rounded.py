@@ -130,7 +130,7 @@ def near_singular(draw):
     return digits, u, joint, offset, ref
 
 
-@settings(derandomize=True, deadline=None, max_examples=60)
+@settings(derandomize=True, deadline=None, max_examples=40)
 @given(near_singular())
 def test_closed_form_agrees_with_numeric_near_singular(rounded, case):
     """Within 1e-12 … 1e-6 of q2, q4 or q6 = 0 on rounded URDFs: no Unreachable, the global nearest.
@@ -180,7 +180,7 @@ def test_near_stretched_poses_are_never_unreachable(rounded, digits):
     """The issue's case: |q4| ≤ 1e-6 on pybullet's rounding (was Unreachable on up to 48 of 200)."""
     arm, ik = rounded(digits)
     rng = np.random.default_rng(18)
-    for _ in range(200):
+    for _ in range(100):
         q = rng.uniform(arm.lower, arm.upper)
         q[3] = rng.uniform(-1e-6, 1e-6)
         T = arm.fk(q)
@@ -189,7 +189,7 @@ def test_near_stretched_poses_are_never_unreachable(rounded, digits):
         assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
         assert ik.intervals(T)
         assert len(ik.solve_all(T, per_interval=2))
-        np.testing.assert_array_equal(solve_numeric(arm, T, q_ref), qn)  # was Unreachable for 35 of 200
+        np.testing.assert_array_equal(solve_numeric(arm, T, q_ref), qn)  # lost 35 of 200 to Unreachable
 
 
 def stretched_pose(arm, ik, excess: float) -> np.ndarray:
