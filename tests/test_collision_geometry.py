@@ -304,3 +304,22 @@ def test_coal_loader_defect_is_refused():
     dae = Path(urdf).parents[1] / "meshes" / "lbr_iiwa_14_r820" / "visual" / "link_6.dae"
     with pytest.raises(pl.InvalidInput, match="link_6.dae: coal's loader left .* vertices unused"):
         read_mesh(dae)
+
+
+def test_with_geometry_replaces_the_geometry():
+    import dataclasses
+
+    from planner.collision import ArmGeometry, Body, Shape
+
+    arm = pl.robots.hoap2()
+    body = Body("box", arm.n, (Shape.box(0.1, 0.1, 0.1),))
+    g = ArmGeometry((body,), source="test")
+    other = arm.with_geometry(g)
+    assert other.geometry is g and arm.geometry is None
+    np.testing.assert_array_equal(other.fk(np.zeros(arm.n)), arm.fk(np.zeros(arm.n)))
+    assert other.with_geometry(None).geometry is None
+    assert other.with_geometry(dataclasses.replace(g, source="again")).geometry.source == "again"
+    with pytest.raises(pl.InvalidInput, match="expected an ArmGeometry"):
+        arm.with_geometry("panda.urdf")
+    with pytest.raises(pl.InvalidInput, match="beyond the arm's 4 joints"):
+        arm.with_geometry(ArmGeometry((Body("far", arm.n + 1, (Shape.box(0.1, 0.1, 0.1),)),)))

@@ -20,6 +20,7 @@ import yaml
 from conftest import robot_urdf, rtb_urdf
 
 import planner as pl
+from planner.collision import cover, pieces
 from planner.collision import proxy as P
 from planner.collision.shapes import Shape
 
@@ -201,12 +202,12 @@ def test_primitives_are_contained(tmp_path):
 def test_tessellations_are_circumscribed_and_close(kind, dims):
     """Every point of the primitive is inside the polyhedron; the polyhedron is within the tolerance of it."""
     shape = Shape(kind, dims, np.eye(4))
-    pieces = P.tessellate(shape)
+    polyhedra = pieces.tessellate(shape)
     rng = np.random.default_rng(4)
     pts = _primitive_points(shape, 10_000, rng)
     inside_any = np.zeros(len(pts), dtype=bool)
     reach = 0.0
-    for piece in pieces:
+    for piece in polyhedra:
         T = piece.triangles()
         n = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
         n /= np.linalg.norm(n, axis=1, keepdims=True)
@@ -215,7 +216,7 @@ def test_tessellations_are_circumscribed_and_close(kind, dims):
         # how far the polyhedron's vertices (its farthest points) are outside the primitive
         reach = max(reach, float(_primitive_gap(shape, piece.vertices).max()))
     assert inside_any.all()
-    assert reach <= P.TESSELLATION_TOL * 1.001
+    assert reach <= pieces.TESSELLATION_TOL * 1.001
 
 
 def _primitive_gap(shape, V):
@@ -235,12 +236,12 @@ def _primitive_gap(shape, V):
 def test_the_proof_grows_a_sphere_that_misses_a_corner():
     """A sphere that misses a box's corner by 1 mm is grown just enough (checked on the corner itself)."""
     box = Shape.box(0.1, 0.1, 0.1)
-    pieces = P.tessellate(box)
+    solid = pieces.tessellate(box)[0]
     corner = 0.05 * np.sqrt(3)
     C = np.zeros((1, 3))
-    grown = P.prove_cover(pieces[0].simplices(), C, np.array([corner - 1e-3]))
+    grown = cover.prove_cover(solid.simplices(), C, np.array([corner - 1e-3]))
     assert corner <= grown[0] <= corner + 1e-6
-    untouched = P.prove_cover(pieces[0].simplices(), C, np.array([corner + 1e-3]))
+    untouched = cover.prove_cover(solid.simplices(), C, np.array([corner + 1e-3]))
     assert untouched[0] == corner + 1e-3
 
 
@@ -269,7 +270,7 @@ def test_fit_is_deterministic_and_cached(tmp_path, monkeypatch):
 
 def test_protrusion_is_reported_and_bounded(fitted):
     g = fitted.geometry
-    report = P.protrusion(g.bodies, g.proxy, points=2000)
+    report = cover.protrusion(g.bodies, g.proxy, points=2000)
     assert set(report.per_body) == {b.name for b in g.bodies}
     assert 0 < report.median <= report.maximum
     # each fitted sphere reaches at most its δ (≤ the ladder's top) plus its inflation beyond the body

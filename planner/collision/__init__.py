@@ -8,7 +8,9 @@ gradients. This package sits beside :mod:`planner.robots` and imports none of ``
 """
 
 from planner.collision.bodies import ArmGeometry, Body, SphereProxy
+from planner.collision.cover import Protrusion, protrusion, prove_cover
 from planner.collision.geometry import GeometrySource, load_geometry, mesh_is_convex, read_mesh
+from planner.collision.pieces import Piece, tessellate
 from planner.collision.proxy import fit_proxy
 from planner.collision.shapes import Shape
 
@@ -22,4 +24,9 @@ __all__ = [
     "read_mesh",
     "mesh_is_convex",
     "fit_proxy",
+    "prove_cover",
+    "protrusion",
+    "Protrusion",
+    "Piece",
+    "tessellate",
 ]

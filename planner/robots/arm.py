@@ -232,6 +232,21 @@ class Arm:
             geometry=self.__dict__.get("_geometry", self._geometry_source),
         )
 
+    def with_geometry(self, geometry: ArmGeometry | None) -> Arm:
+        """Return the same arm with another collision geometry (e.g. a proxy fitted otherwise).
+
+        ``geometry``: an :class:`~planner.collision.ArmGeometry` whose bodies are on joints 0 … n,
+        or None for none. e.g. ``arm.with_geometry(dataclasses.replace(arm.geometry,
+        proxy=fit_proxy(arm.geometry.bodies, budget=256)))``.
+        """
+        from planner.collision.bodies import ArmGeometry
+
+        if geometry is not None and not isinstance(geometry, ArmGeometry):
+            raise InvalidInput(f"geometry: expected an ArmGeometry or None, got a {type(geometry).__name__}")
+        return Arm(
+            pin.Model(self._model), self.tip, name=self.name, dh=self.dh, v_max=self.v_max, geometry=geometry
+        )
+
     # -- numeric (Pinocchio) -------------------------------------------------------
     def check_q(self, q, name: str = "q") -> np.ndarray:
         """Validate a configuration: shape (n,), finite, numeric, within ±MAX_MAGNITUDE [rad or m].
