@@ -172,7 +172,7 @@ def main() -> None:
         f"| MBM's 59 spheres as shipped (not conservative) | 59 | | {1e3 * report.median:.1f} "
         f"| {1e3 * report.maximum:.1f} | | 590 + … | {n_self}/280 | {n_world}/280 |"
     )
-    row("MBM's 59 spheres, checked and completed (budget 128)", arm, geometry, seeds=seeds)
+    row("MBM's 59 spheres, checked and completed (+ at most 128 fitted)", arm, geometry, seeds=seeds)
     if args.others:
         share = "cmeel.prefix/share/example-robot-data/robots"
         import importlib.metadata as md

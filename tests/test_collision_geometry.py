@@ -18,7 +18,7 @@ import pytest
 from conftest import robot_urdf, rtb_urdf
 
 import planner as pl
-from planner.collision.geometry import mesh_is_convex, read_mesh
+from planner.collision.geometry import load_geometry, mesh_is_convex, read_mesh
 
 MBM = Path(__file__).parent / "data" / "mbm" / "panda"
 URDF, SRDF, SPHERES = MBM / "panda.urdf", MBM / "panda.srdf", MBM / "panda_spherized.urdf"
@@ -67,13 +67,18 @@ def _same_triangles(a, b, tol=1e-7):
     return bool(np.all(d <= tol) and len(set(i.tolist())) == len(B))
 
 
-def _matches_pinocchio(arm, urdf, package_dirs, extra_q, rng):
-    """Every shape of arm.geometry sits where Pinocchio's geometry model puts it, at random q."""
+def _bodies_only(arm, urdf):
+    """The arm's bodies without the proxy (placements are checked here, the proxy in test_collision_proxy)."""
+    return load_geometry(arm.model, urdf, proxy=False)
+
+
+def _matches_pinocchio(arm, urdf, package_dirs, extra_q, rng, geometry=None):
+    """Every shape of the arm's geometry sits where Pinocchio's geometry model puts it, at random q."""
     full = pin.buildModelFromUrdf(str(urdf))
     with pl._silence.silenced():
         gm = pin.buildGeomFromUrdf(full, str(urdf), pin.GeometryType.COLLISION, package_dirs=package_dirs)
     data, gdata = full.createData(), gm.createData()
-    geometry = arm.geometry
+    geometry = arm.geometry if geometry is None else geometry
     ours = {s.name: (b, s) for b in geometry.bodies for s in b.shapes}
     assert len(ours) == len(gm.geometryObjects)
     for q in rng.uniform(arm.lower, arm.upper, (5, arm.n)):
@@ -166,8 +171,9 @@ def test_example_robot_data_panda_fingers_on_the_last_joint():
     urdf = robot_urdf(ERD_PANDA)
     arm = pl.robots.from_urdf(urdf, tip="panda_hand")
     share = str(Path(urdf).parents[4])
-    _matches_pinocchio(arm, urdf, [share], [0.0, 0.0], np.random.default_rng(1))
-    fingers = [b for b in arm.geometry.bodies if "finger" in b.name]
+    g = _bodies_only(arm, urdf)
+    _matches_pinocchio(arm, urdf, [share], [0.0, 0.0], np.random.default_rng(1), g)
+    fingers = [b for b in g.bodies if "finger" in b.name]
     assert [b.joint for b in fingers] == [7, 7] and all(len(b.shapes) == 4 for b in fingers)
     assert all(s.kind == "box" for b in fingers for s in b.shapes)
 
@@ -184,10 +190,11 @@ def test_ur5_and_iiwa14_stl_meshes(which, tip, bodies):
         urdf = rtb_urdf("xacro/kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf")
         dirs = None
     arm = pl.robots.from_urdf(urdf, tip=tip)
-    assert len(arm.geometry.bodies) == bodies
+    g = _bodies_only(arm, urdf)
+    assert len(g.bodies) == bodies
     if dirs is not None:  # iiwa's package:// names a package that is not installed: pinocchio cannot
-        _matches_pinocchio(arm, urdf, dirs, [], np.random.default_rng(2))
-    assert all(s.kind == "mesh" for b in arm.geometry.bodies for s in b.shapes if b.name != "ee_link")
+        _matches_pinocchio(arm, urdf, dirs, [], np.random.default_rng(2), g)
+    assert all(s.kind == "mesh" for b in g.bodies for s in b.shapes if b.name != "ee_link")
 
 
 def test_geometry_is_lazy_kept_and_survives_pickling_and_with_limits(tmp_path):
@@ -255,7 +262,7 @@ def test_primitives_are_read_with_their_origin(tmp_path):
             '<geometry><cylinder radius="0.05" length="0.2"/></geometry>'
         )
     )
-    body = pl.robots.from_urdf(path, tip="tool").geometry.bodies[0]
+    body = _bodies_only(pl.robots.from_urdf(path, tip="tool"), path).bodies[0]
     shape = body.shapes[0]
     assert body.joint == 0 and shape.kind == "cylinder" and shape.dims == (0.05, 0.2)
     np.testing.assert_allclose(shape.pose[:3, :3], pin.rpy.rpyToMatrix(0.3, -0.2, 0.1), atol=1e-15)
@@ -323,3 +330,14 @@ def test_with_geometry_replaces_the_geometry():
         arm.with_geometry("panda.urdf")
     with pytest.raises(pl.InvalidInput, match="beyond the arm's 4 joints"):
         arm.with_geometry(ArmGeometry((Body("far", arm.n + 1, (Shape.box(0.1, 0.1, 0.1),)),)))
+
+
+def test_oversized_binary_stl_is_refused_before_loading(tmp_path):
+    big = tmp_path / "big.stl"
+    big.write_bytes(b"\0" * 80 + (10**8).to_bytes(4, "little") + b"\0" * 50)
+    with pytest.raises(pl.InvalidInput, match="announces 100000000 triangles"):
+        read_mesh(big)
+    empty = tmp_path / "empty.stl"
+    empty.write_bytes(b"garbage")
+    with pytest.raises(pl.InvalidInput, match="cannot be read"):
+        read_mesh(empty)

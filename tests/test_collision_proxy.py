@@ -396,3 +396,69 @@ def test_fitted_proxies_of_other_arms_contain_their_meshes(which):
         )
     g = arm.geometry
     assert _outside(g, np.random.default_rng(7)) == {b.name: 0 for b in g.bodies}
+
+
+# -- proxy clearance against coal's exact mesh distances -------------------------------------------
+
+
+def _bvh(shape):
+    import coal
+
+    V = shape.vertices @ shape.pose[:3, :3].T + shape.pose[:3, 3]
+    m = coal.BVHModelOBBRSS()
+    m.beginModel(len(shape.faces), len(V))
+    m.addVertices(np.ascontiguousarray(V))
+    m.addTriangles(np.ascontiguousarray(shape.faces))
+    m.endModel()
+    return m
+
+
+def test_proxy_clearance_never_exceeds_the_exact_one(fitted):
+    """Proxy distance ≤ coal's exact mesh distance, with 0 exceptions (spheres 5 mm smaller: some).
+
+    Random configurations and boxes: per body and box, and per enabled self pair, the distance of
+    the spheres is at most coal's distance between the exact meshes (0 when they overlap).
+    """
+    import coal
+
+    g = fitted.geometry
+    proxy = g.proxy
+    meshes = [[_bvh(s) for s in b.shapes] for b in g.bodies]
+    rng = np.random.default_rng(21)
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+
+    def exact(a, Ta, b, Tb):
+        res.clear()
+        return max(coal.distance(a, Ta, b, Tb, req, res), 0.0)
+
+    checked = exceptions = smaller = 0
+    for q in rng.uniform(fitted.lower, fitted.upper, (60, fitted.n)):
+        frames = _joint_frames(fitted, q[None])[0]
+        tf = [coal.Transform3s(frames[b.joint][:3, :3], frames[b.joint][:3, 3]) for b in g.bodies]
+        world = np.einsum(
+            "kij,kj->ki", frames[[g.bodies[i].joint for i in proxy.body], :3, :3], proxy.centers
+        )
+        world += frames[[g.bodies[i].joint for i in proxy.body], :3, 3]
+        for _ in range(3):
+            half = rng.uniform(0.01, 0.1, 3)
+            R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+            t = rng.uniform([-0.6, -0.6, -0.1], [0.6, 0.6, 1.0])
+            box, Tbox = coal.Box(*(2 * half)), coal.Transform3s(R, t)
+            p = np.abs((world - t) @ R) - half
+            sphere_d = np.linalg.norm(np.maximum(p, 0), axis=1) + np.minimum(p.max(axis=1), 0) - proxy.radii
+            for i in range(len(g.bodies)):
+                d_proxy = sphere_d[proxy.body == i].min()
+                d_exact = min(exact(m, tf[i], box, Tbox) for m in meshes[i])
+                checked += 1
+                exceptions += d_proxy > d_exact + 1e-9
+                smaller += d_proxy + 0.005 > d_exact + 1e-9
+        for a, b in g.self_pairs():
+            ia, ib = proxy.body == a, proxy.body == b
+            d = np.linalg.norm(world[ia][:, None] - world[ib][None], axis=2)
+            d_proxy = (d - proxy.radii[ia][:, None] - proxy.radii[ib][None]).min()
+            d_exact = min(exact(ma, tf[a], mb, tf[b]) for ma in meshes[a] for mb in meshes[b])
+            checked += 1
+            exceptions += d_proxy > d_exact + 1e-9
+    assert checked == 60 * (3 * len(g.bodies) + len(g.self_pairs()))
+    assert exceptions == 0
+    assert smaller > 0  # the check can fail: a proxy 5 mm thinner is caught

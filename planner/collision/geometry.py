@@ -184,6 +184,7 @@ def read_mesh(path, *, scale=(1.0, 1.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
     if path.lower().endswith(".obj"):
         V, F = _read_obj(path)
     else:
+        _check_stl_count(path)
         V, F = _read_with_coal(path)
     if V.shape[0] > MAX_MESH_VERTICES or F.shape[0] > MAX_MESH_FACES:
         raise InvalidInput(
@@ -198,6 +199,19 @@ def read_mesh(path, *, scale=(1.0, 1.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
     if np.prod(np.sign(s)) < 0:
         F = F[:, ::-1]
     return np.ascontiguousarray(V), np.ascontiguousarray(F, dtype=np.int64)
+
+
+def _check_stl_count(path: str) -> None:
+    """Refuse a binary STL whose header announces more than ``MAX_MESH_FACES`` triangles, before loading."""
+    if not path.lower().endswith(".stl") or os.path.getsize(path) < 84:
+        return
+    with open(path, "rb") as fh:
+        head = fh.read(84)
+    if head[:5].lower() == b"solid" and b"facet" in head[5:].lower():
+        return  # ASCII STL: its size cap bounds it
+    count = int.from_bytes(head[80:84], "little")
+    if count > MAX_MESH_FACES:
+        raise InvalidInput(f"mesh {path}: its header announces {count} triangles, more than {MAX_MESH_FACES}")
 
 
 def _read_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
