@@ -12,6 +12,7 @@ from planner.collision.cover import Protrusion, protrusion, prove_cover
 from planner.collision.geometry import GeometrySource, load_geometry, mesh_is_convex, read_mesh
 from planner.collision.pieces import Piece, tessellate
 from planner.collision.proxy import fit_proxy
+from planner.collision.scene import Scene, SceneObject
 from planner.collision.shapes import Shape
 
 __all__ = [
@@ -29,4 +30,6 @@ __all__ = [
     "Protrusion",
     "Piece",
     "tessellate",
+    "Scene",
+    "SceneObject",
 ]

@@ -27,6 +27,7 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 if TYPE_CHECKING:  # not imported at load: the robots import pinocchio
+    from planner.collision import Scene
     from planner.robots import Arm
 
 __all__ = ["Problem", "Controller", "load", "MODES", "EXPECT_KEYS"]
@@ -77,8 +78,9 @@ class Problem:
     ``switches`` [(step, target)], ``perturbations`` [(step, Δq (n,))], ``follow_poses``
     (N, 4, 4) and ``follow_dt`` [s] for a follow problem, ``steps`` (VITE horizon), ``dt``
     [s per step], ``controllers`` [:class:`Controller`], ``v_max``, ``a_max`` (n,) or
-    ``None``, ``optimizer`` (knots, cost, duration or None, reference), and
-    ``expect`` {row name: {key: value}}.
+    ``None``, ``optimizer`` (knots, cost, duration or None, reference),
+    ``expect`` {row name: {key: value}}, and ``scene`` (the ``[scene]`` table's
+    :class:`~planner.collision.Scene`, or ``None``).
     """
 
     name: str
@@ -99,6 +101,7 @@ class Problem:
     a_max: np.ndarray | None
     optimizer: dict
     expect: dict
+    scene: Scene | None = None
 
     @property
     def final_target(self) -> np.ndarray:
@@ -286,7 +289,8 @@ def _vector(table: _Table, key: str, value, n, *, scale=1.0, positive=False) -> 
         table.fail(key, want, value)
     if (n is not None and len(value) != n) or len(value) > _checks.MAX_WAYPOINTS:
         table.fail(key, want, value)
-    arr = table.check(key, lambda v, name: _checks.as_vector(v, len(v), name), value) * scale
+    bound = _checks.MAX_MAGNITUDE  # a coordinate, an angle (scale ≤ 1: degrees to radians), a rate
+    arr = table.check(key, lambda v, name: _checks.as_vector(v, len(v), name, bound=bound), value) * scale
     if positive and not np.all(arr > 0):
         table.fail(key, "numbers > 0", value)
     return arr
@@ -374,7 +378,14 @@ DATA_PACKAGES = {
 
 
 class MissingDataPackage(ProblemFileError):
-    """The problem's URDF is in a data package that is not installed (``reach-planner[robots]``)."""
+    """The problem's URDF is in a data package that is not installed (``reach-planner[robots]``).
+
+    Its :attr:`package` names the distribution.
+    """
+
+    def __init__(self, message: str, *, package: str | None = None, **where):
+        super().__init__(message, **where)
+        self.package = package
 
 
 def _package_file(table, package: str, file: str) -> str:
@@ -388,6 +399,7 @@ def _package_file(table, package: str, file: str) -> str:
         raise MissingDataPackage(
             f"{table.where(key)}: the data package {package!r} is not installed "
             "(pip install 'reach-planner[robots]')",
+            package=package,
             path=table.path,
             key=key,
         ) from None
@@ -474,8 +486,8 @@ def _check_reach(problem_path: str, key: str, arm, target: np.ndarray, q0: np.nd
     where = f"{problem_path}: key '{key}'"
     if dist > radius:
         raise Unreachable(
-            f"{where}: target {np.round(p, 4).tolist()} m is out of reach of {arm.name} "
-            f"(distance {dist:.3f} m from the shoulder > arm length {radius:.3f} m)"
+            f"{where}: target {_checks.fmt_vector(p)} m is out of reach of {arm.name} "
+            f"(distance {_checks.fmt(dist)} m from the shoulder > arm length {radius:.3f} m)"
         )
     try:
         from planner import ik
@@ -540,7 +552,7 @@ def _check_path(problem_path: str, arm, poses: np.ndarray) -> None:
         if not feasible:
             raise Unreachable(
                 f"{problem_path}: key 'follow.waypoints': hand pose {k} of the path, at "
-                f"{np.round(T[:3, 3], 4).tolist()} m: {why} ({arm.name})",
+                f"{_checks.fmt_vector(T[:3, 3])} m: {why} ({arm.name})",
                 index=k,
             )
 
@@ -726,6 +738,7 @@ _ROOT_KEYS = {
     "optimizer",
     "expect",
     "sweep",
+    "scene",
 }
 _VITE_KEYS = {"steps", "dt", "alpha", "beta", "gamma", "w_x", "w_theta", "projection", "go", "go_time"}
 _OPTIMIZER_KEYS = {"knots", "cost", "duration", "reference", "joint_weight"}
@@ -900,6 +913,15 @@ def _rows(names: list[str], follow_poses, v_max) -> set[str]:
     return rows
 
 
+def _scene(root: _Table) -> Scene | None:
+    """[scene]: the obstacles (planner.collision.scene_table), or None without the table."""
+    if not root.has("scene"):
+        return None
+    from planner.collision import Scene
+
+    return Scene.from_table(root.raw("scene"), path=root.path)
+
+
 def load(path) -> Problem:
     """Read and validate the problem file ``path``.
 
@@ -934,6 +956,7 @@ def load(path) -> Problem:
     expect = _expect(root, _rows(names, follow_poses, v_max))
     if root.has("sweep"):
         root.table("sweep")  # a table; its content is read and validated by planner.sweep.check.read_spec
+    scene = _scene(root)
     root.done(_ROOT_KEYS)
     return Problem(
         name=name,
@@ -954,4 +977,5 @@ def load(path) -> Problem:
         a_max=a_max,
         optimizer=optimizer,
         expect=expect,
+        scene=scene,
     )
