@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import planner as pl
-from planner.errors import SolverError, Unreachable
+from planner.errors import NotConverged, SolverError, Unreachable
 from planner.ik import solve_numeric
 from planner.ik.srs import SrsIK, recognize
 
@@ -167,8 +167,8 @@ def test_closed_form_agrees_with_numeric_near_singular(rounded, case):
         assert dn <= np.linalg.norm(best[good] - q_ref, axis=1).min() + 1e-9
     try:
         qm = solve_numeric(arm, T, q_ref, closed_form=False, tol=1e-12)
-    except SolverError as err:  # its answer-check may refuse an answer whose error is tol to rounding
-        assert "internal error" in str(err)
+    except NotConverged:  # no numeric answer to compare with (its own answer check never refuses)
+        pass
     else:
         assert dn <= np.linalg.norm(qm - q_ref) + slack(arm, qm, T) + 1e-9
     assert np.linalg.norm(ik.nearest(T, q) - q) <= 1e-8

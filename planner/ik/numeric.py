@@ -407,24 +407,28 @@ def solve_numeric(
             rngs.append(np.random.default_rng(seed))
         return rngs[0]
 
+    # The searches aim at half the tolerance: their error comes from the chain's own FK, the check
+    # of the answer from Pinocchio's, and the nearest phase may end on its error bound, so the
+    # answer keeps room for the two FKs' rounding and is never refused by its own check.
+    inner = 0.5 * tol
     if lib is not None:  # both rounds and the nearest phase in C (which clips q0 into the limits)
-        q, err, over = _compiled_search(search, q0, tol, int(max_iter), int(restarts), seed, nearest)
-        if err <= tol:
+        q, err, over = _compiled_search(search, q0, inner, int(max_iter), int(restarts), seed, nearest)
+        if err <= inner:
             return _verified(prob, q, tol)
     else:
         start = np.clip(q0, arm.lower, arm.upper)
         q, err, over = _search(
-            search, arm, start, rng, tol=tol, patience=int(max_iter), restarts=int(restarts)
+            search, arm, start, rng, tol=inner, patience=int(max_iter), restarts=int(restarts)
         )
-        if err > tol and verdict is None:  # slow but steady convergence (near a singularity): more patience
+        if err > inner and verdict is None:  # slow but steady convergence (near a singularity): more patience
             rngs.clear()
             patience = _SLOW_ROUND * int(max_iter)
             q, err, over = _search(
-                search, arm, start, rng, tol=tol, patience=patience, restarts=int(restarts)
+                search, arm, start, rng, tol=inner, patience=patience, restarts=int(restarts)
             )
-        if err <= tol:
+        if err <= inner:
             if nearest:
-                q = search.nearest(q, q0, tol=tol, max_iter=_NEAREST_ITER)
+                q = search.nearest(q, q0, tol=inner, max_iter=_NEAREST_ITER)
             return _verified(prob, q, tol)
     if verdict is not None:
         raise verdict
@@ -444,7 +448,7 @@ def solve_numeric(
         f"no configuration within the joint limits of {arm.name} reaching the target {kind} was "
         f"found from q0 and {restarts} random restarts (each stopped after "
         f"{_SLOW_ROUND * max_iter} iterations without halving the error; smallest error "
-        f"{err:.3g} > tol {tol:.3g}){hint}; the "
+        f"{err:.3g} > {inner:.3g}, the searches' target tol / 2){hint}; the "
         "target is not proved unreachable: raise restarts or max_iter, or try another q0 or seed",
         status="iteration limit",
         solver="solve_numeric",
