@@ -34,10 +34,15 @@ i.e. the base frame moved by joint 1's placement, so that the shoulder S is the 
 5. **The shoulder** q1, q2, q3: R03 = Rz(q1) Ry(q2) Rz(q3) (joint placements Rx(∓π/2)),
    a ZYZ decomposition with two branches (shoulder flip) s = ±1:
 
-       q2 = s atan2(√(r13² + r23²), r33),  q1 = atan2(s r23, s r13),  q3 = atan2(s r32, −s r31);
+       q2 = s atan2(√(r13² + r23²), r33),  q1 = atan2(s r23, s r13),  q3 = σ − q1,
+       σ = atan2(r21 − r12, r11 + r22)   (r21 − r12 = (1 + cos q2) sin(q1 + q3), r11 + r22 = …cos);
 
-   singular at q2 = 0 (z3 = z1), where only q1 + q3 = atan2(r21, r11) is fixed
-   (:func:`split_shoulder`).
+   singular at q2 = 0 (z3 = z1), where only q1 + q3 = σ is fixed (:func:`split_shoulder`).
+   Near it q1 = atan2(s r23, s r13) is ill-conditioned (an error u in r13, r23 turns it by
+   u / sin q2) but moves the hand only by that turn times sin q2; q3 = σ − q1 keeps the
+   sum, on which the hand depends fully, exact: the rows reproduce the pose at any q2
+   (q3 = atan2(s r32, −s r31) would err by u / sin q2 independently, 1e-7 rad at
+   q2 = 1e-9).
 6. **The wrist** q5, q6: R04 = R03 Rx(π/2) Rz(q4) (columns x4, y4, z4 = −m), and
    R04ᵀ R06 = Ry(q5) Rz(q6), so q5 = atan2(x4·z6, z4·z6), q6 = atan2(y4·x6, −y4·z7)
    (never singular).
@@ -65,6 +70,8 @@ __all__ = [
     "split_shoulder",
     "shoulder_sum",
     "SINGULAR_SPLIT",
+    "CONTINUUM",
+    "centre_split",
     "constants",
 ]
 
@@ -72,6 +79,7 @@ N_BRANCHES = 8
 REACH_TOL = 1e-12  # |x| ≤ 1 + this (and |cos ψ| ≤ 1 + this) counts as in reach (rounding; clamped)
 LIMIT_TOL = 1e-10  # rad: a joint this close outside its limit counts as within (and is clipped)
 SINGULAR_SPLIT = 1e-6  # |sin q2| below this: the shoulder is singular, q1 + q3 is re-split (PandaIK)
+CONTINUUM = 1e-10  # sin q2 below this: the shoulder is on its continuum (any split of q1 + q3 holds)
 _WRAP_EPS = 1e-9
 _TWO_PI = 2.0 * math.pi
 
@@ -194,17 +202,21 @@ def branches(p: PandaParams, R7: np.ndarray, P7: np.ndarray, q7) -> tuple[np.nda
     q5 = np.arctan2(_dot(x4, z6b), _dot(z4, z6b))
     q6 = np.arctan2(_dot(y4, x6b), -_dot(y4, z7b))
     r13, r23, r33 = col2[..., 0], col2[..., 1], col2[..., 2]
-    r31, r32 = col0[..., 2], m[..., 2]
+    sigma = np.arctan2(col0[..., 1] - m[..., 0], col0[..., 0] + m[..., 1])  # q1 + q3 (step 5)
     sin2 = np.hypot(r13, r23)
     out = np.empty((n, 2, 2, 2, 7))
     for i_s, sg in enumerate((1.0, -1.0)):
-        out[:, :, :, i_s, 0] = np.arctan2(sg * r23, sg * r13)
+        q1 = np.arctan2(sg * r23, sg * r13)
+        out[:, :, :, i_s, 0] = q1
         out[:, :, :, i_s, 1] = sg * np.arctan2(sin2, r33)
-        out[:, :, :, i_s, 2] = np.arctan2(sg * r32, -sg * r31)
+        out[:, :, :, i_s, 2] = sigma - q1
     out[..., 3] = np.broadcast_to(q4[:, :, None, None], (n, 2, 2, 2))
     out[..., 4] = q5[..., None]
     out[..., 5] = q6[..., None]
     out[..., 6] = q7[:, None, None, None]
+    for i, ie, ip in zip(*np.nonzero(sin2 < CONTINUUM), strict=True):  # on the shoulder's continuum
+        for i_s in range(2):
+            out[i, ie, ip, i_s, [0, 2]] = centre_split(p, out[i, ie, ip, i_s, 0] + out[i, ie, ip, i_s, 2])
     q = out.reshape(n, N_BRANCHES, 7)
     for j in (0, 2, 3, 4, 5):
         q[..., j] = _wrap(q[..., j], lo[j])
@@ -246,17 +258,41 @@ def _rz_chain(q: np.ndarray) -> np.ndarray:
     return rx90 @ rz(q[3]) @ ry(q[4]) @ rz(q[5])
 
 
-def split_shoulder(p: PandaParams, total: float, ref: np.ndarray | None) -> tuple[float, float] | None:
+def centre_split(p: PandaParams, total: float) -> tuple[float, float]:
+    """Split q1 + q3 ≡ ``total`` (mod 2π) at the centre of the widest range of q1 that keeps both in limits.
+
+    On the shoulder's continuum (sin q2 < CONTINUUM: z3 = z1, R03 = Rz(q1 + q3) to 1e-10)
+    every split reproduces the pose to ≤ sin q2 · |Δ(q1 − q3)| · reach, and this one is
+    within the limits whenever any split is. For q1 + q3 = t + 2πk the q1 that keep both
+    in limits are [max(lo1, t − hi3), min(hi1, t − lo3)]; of the k ∈ −2…2 the widest
+    (or, when none is feasible, the least negative) is taken, q1 its midpoint.
+    """
+    lo1, hi1, lo3, hi3 = p.lower[0], p.upper[0], p.lower[2], p.upper[2]
+    segments = []
+    for k in range(-2, 3):
+        t = total + _TWO_PI * k
+        a, b = max(lo1, t - hi3), min(hi1, t - lo3)
+        segments.append((b - a, 0.5 * (a + b), t))
+    _, q1, t = max(segments, key=lambda seg: seg[0])
+    return q1, t - q1
+
+
+def split_shoulder(
+    p: PandaParams, total: float, ref: np.ndarray | None, weights: np.ndarray | None = None
+) -> tuple[float, float] | None:
     """Split ``total`` into (q1, q3) within their limits, nearest to ``ref``; None if none fits.
 
     The split is (q1, q3) with q1 + q3 ≡ total (mod 2π), both within their limits, nearest to
-    (ref[0], ref[2]) in the Euclidean norm (to (0, 0) without ``ref``); None when no split
-    fits the limits.
+    (ref[0], ref[2]) in the norm w1 (q1 − r1)² + w3 (q3 − r3)² (``weights`` (7,), unit by
+    default; to (0, 0) without ``ref``); None when no split fits the limits.
 
-    On the line q1 + q3 = total + 2πk the nearest point to (r1, r3) is
-    q1 = (total + 2πk + r1 − r3)/2, clipped to the segment the two ranges leave.
+    On the line q1 + q3 = t = total + 2πk the nearest point to (r1, r3) is
+    q1 = (w1 r1 + w3 (t − r3)) / (w1 + w3), clipped to the segment the two ranges leave.
     """
     r1, r3 = (0.0, 0.0) if ref is None else (float(ref[0]), float(ref[2]))
+    w1, w3 = (1.0, 1.0) if weights is None else (float(weights[0]), float(weights[2]))
+    if not w1 + w3 > 0.0:
+        w1 = w3 = 1.0
     lo1, hi1, lo3, hi3 = p.lower[0], p.upper[0], p.lower[2], p.upper[2]
     best = None
     for k in range(-3, 4):
@@ -264,8 +300,8 @@ def split_shoulder(p: PandaParams, total: float, ref: np.ndarray | None) -> tupl
         a, b = max(lo1, t - hi3), min(hi1, t - lo3)  # q1 range that keeps q3 = t − q1 in range
         if a > b:
             continue
-        q1 = min(max(0.5 * (t + r1 - r3), a), b)
-        d = (q1 - r1) ** 2 + (t - q1 - r3) ** 2
+        q1 = min(max((w1 * r1 + w3 * (t - r3)) / (w1 + w3), a), b)
+        d = w1 * (q1 - r1) ** 2 + w3 * (t - q1 - r3) ** 2
         if best is None or d < best[0]:
             best = (d, q1, t - q1)
     return None if best is None else (best[1], best[2])

@@ -22,6 +22,15 @@ and never stop the evaluation. The method:
   feasible point (the stretched elbow with W at its farthest): that point is on the grid;
   and around each event where the elbow triangle closes (x = ±1), at which the angles move
   as √|q7 − event| (acos near ±1), the points event ± h·(k/8)², k = 1…7 (uniform in √);
+* **shoulder events** — where the shoulder nears its singularity (z3 → z1, q2 → 0) the
+  angles q1, q3 turn by π over a q7 window of width ε/k (ε = sin q2 at the closest
+  approach, k = |dr/dq7| for r = (r13, r23), the horizontal part of z3; the subdivision
+  has refined the cells where q1 turns fast): from every minimum of |q2| below
+  ``_NEAR_POLE`` on the subdivided grid along a curve (e, ψ), Gauss–Newton on r finds the
+  closest approach q7*, and the points q7* and q7* + (ε/k) tan(jπ/16), j = ±1…±7 (uniform
+  in the direction of r, i.e. in q1) join the grid; at ε < CONTINUUM the branch at q7* is
+  on the shoulder's continuum (:func:`.closed_form.centre_split`), an isolated point of
+  the feasible set when the splits the neighbours take are out of limits;
 * **subdivision** — a cell over which Δ > ``_SMOOTH`` rad is split into min(⌈Δ/_SMOOTH⌉,
   ``_SUBDIV``) equal cells, Δ the largest over the branches with M_b ≥ −SKIP at both its
   ends of their *bend* (how far a joint's turn over the cell departs from its rate on the
@@ -45,7 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.ik.panda.closed_form import LIMIT_TOL, N_BRANCHES, REACH_TOL, branches, constants
+from planner.ik.panda.closed_form import CONTINUUM, LIMIT_TOL, N_BRANCHES, REACH_TOL, branches, constants
 from planner.ik.panda.structure import PandaParams
 
 __all__ = ["Scan", "scan", "margin", "merge_intervals", "N_GRID", "SKIP", "reach_events"]
@@ -60,6 +69,11 @@ _ROUNDS = 4
 _END_TOL = 1e-13
 _GOLDEN = 0.5 * (math.sqrt(5.0) - 1.0)
 _GOLDEN_ITERS = 40
+_NEAR_POLE = 0.3  # rad: a grid minimum of |q2| below this is searched for its closest approach to 0
+_POLE_STEP = 1e-6  # rad: the central-difference step of dr/dq7 in that search
+_POLE_ITERS = 8
+_POLE_FAR = 0.05  # ε at the closest approach above which the grid resolves the turn of q1 itself
+_POLE_MIN = 1e-13  # rad: ε/k below this puts every tan-spaced point on q7* itself
 
 
 @dataclass
@@ -154,6 +168,59 @@ def _grid(p: PandaParams, R7, P7, a: float, b: float, n_grid: int) -> np.ndarray
     ev = np.concatenate([ev, near])
     ev = ev[(ev > a) & (ev < b)]
     return np.unique(np.concatenate([t, ev]))
+
+
+def _pole_rd(p: PandaParams, R7, P7, x: float, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return r (2,) and dr/dq7 (2,) by central differences, of branch b (s = +1) at q7 = x.
+
+    r = (r13, r23) = sin q2 (cos q1, sin q1), the horizontal part of z3.
+    """
+    t = np.array([x, x + _POLE_STEP, x - _POLE_STEP])
+    q = branches(p, R7, P7, t)[0][:, b]
+    r = np.sin(q[:, 1])[:, None] * np.stack([np.cos(q[:, 0]), np.sin(q[:, 0])], axis=1)
+    return r[0], (r[1] - r[2]) / (2.0 * _POLE_STEP)
+
+
+def shoulder_events(p: PandaParams, R7, P7, t: np.ndarray, q: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """Return the q7 values the shoulder events add to the grid t (m,) (module docstring).
+
+    ``q`` (m, 8, 7) and ``M`` (m, 8) are the grid's branches and margins; a curve (e, ψ) is
+    followed where one of its two shoulder branches is live (M ≥ −SKIP).
+    """
+    out: list[float] = []
+    m = t.size
+    for c in range(4):
+        b0, b1 = 2 * c, 2 * c + 1
+        live = (M[:, b0] >= -SKIP) | (M[:, b1] >= -SKIP)
+        a2 = np.where(live, np.abs(np.where(M[:, b0] >= -SKIP, q[:, b0, 1], q[:, b1, 1])), np.inf)
+        for i in np.flatnonzero(a2 < _NEAR_POLE):
+            if (i > 0 and a2[i - 1] < a2[i]) or (i + 1 < m and a2[i + 1] < a2[i]):
+                continue
+            lo, hi = t[max(i - 1, 0)], t[min(i + 1, m - 1)]
+            x = float(t[i])
+            for _ in range(_POLE_ITERS):
+                r0, d = _pole_rd(p, R7, P7, x, b0)
+                dd = float(d @ d)
+                if math.hypot(*r0) < CONTINUUM or not dd > 0.0:
+                    break
+                x_new = min(max(x - float(r0 @ d) / dd, lo), hi)
+                done = abs(x_new - x) <= 1e-15
+                x = x_new
+                if done:
+                    break
+            r0, d = _pole_rd(p, R7, P7, x, b0)
+            eps, k = math.hypot(*r0), math.hypot(*d)
+            if eps >= _POLE_FAR or not k > 0.0:
+                continue
+            out.append(x)
+            w = eps / k
+            if w >= _POLE_MIN:
+                for j in range(1, 8):
+                    for sg in (-1.0, 1.0):
+                        y = x + sg * w * math.tan(j * math.pi / 16.0)
+                        if lo < y < hi:
+                            out.append(y)
+    return np.array(out)
 
 
 def _bend(t: np.ndarray, q: np.ndarray, live: np.ndarray) -> np.ndarray:
@@ -302,6 +369,13 @@ def scan(p: PandaParams, R7: np.ndarray, P7: np.ndarray, *, window=None, n_grid:
     t = _grid(p, R7, P7, a, b, n_grid) if b > a else np.array([a])
     q, M = evaluate(p, R7, P7, t)
     t, q, M = _subdivide(p, R7, P7, t, q, M)
+    pole = shoulder_events(p, R7, P7, t, q, M)
+    if pole.size:
+        qe, Me = evaluate(p, R7, P7, pole)
+        order = np.argsort(np.concatenate([t, pole]), kind="stable")
+        t = np.concatenate([t, pole])[order]
+        q = np.concatenate([q, qe])[order]
+        M = np.concatenate([M, Me])[order]
     extra = _hidden(p, R7, P7, t, M)
     if extra.size:
         qe, Me = evaluate(p, R7, P7, extra)

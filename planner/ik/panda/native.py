@@ -83,6 +83,7 @@ def parameters(p: PandaParams, arm, tol: tuple[float, float, float]) -> np.ndarr
     for joint in arm.joints:
         values += _rows34(joint.placement)
     values += _rows34(arm.tip_placement) + list(tol) + [cf.SINGULAR_SPLIT, np.cos(phi4), np.sin(phi4)]
+    values += [cf.CONTINUUM, ivl._NEAR_POLE, ivl._POLE_STEP, ivl._POLE_ITERS, ivl._POLE_FAR, ivl._POLE_MIN]
     return np.ascontiguousarray(values, dtype=float)
 
 

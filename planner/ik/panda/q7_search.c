@@ -39,7 +39,13 @@
 #define PRM_SPLIT 144
 #define PRM_CPHI4 145
 #define PRM_SPHI4 146
-#define PRM_SIZE 147
+#define PRM_CONT 147
+#define PRM_NEAR_POLE 148
+#define PRM_POLE_STEP 149
+#define PRM_POLE_ITERS 150
+#define PRM_POLE_FAR 151
+#define PRM_POLE_MIN 152
+#define PRM_SIZE 153
 
 static const double TWO_PI = 6.283185307179586;
 static const double PI = 3.141592653589793;
@@ -103,6 +109,20 @@ static inline double jmargin(const double *prm, int j, double x) {
     if (x <= hi || j == 1) m = dmin(x - lo, hi - x);
     else m = -dmin(x - hi, lo + TWO_PI - x);
     return m + prm[PRM_LTOL];
+}
+
+/* closed_form.centre_split: q1 + q3 ≡ total split at the centre of the widest range of q1
+ * that keeps both in limits (of k = −2…2; the least negative when none is feasible) */
+static void centre_split(const double *prm, double total, double *q1, double *q3) {
+    double lo1 = prm[PRM_LO], hi1 = prm[PRM_HI], lo3 = prm[PRM_LO + 2], hi3 = prm[PRM_HI + 2], best = -INFINITY;
+    for (int k = -2; k <= 2; k++) {
+        double t = total + TWO_PI * k, a = dmax(lo1, t - hi3), b = dmin(hi1, t - lo3);
+        if (b - a > best) {
+            best = b - a;
+            *q1 = 0.5 * (a + b);
+            *q3 = t - *q1;
+        }
+    }
 }
 
 /* The eight branches at q7 = t (closed_form.branches) and their margins M_b
@@ -192,7 +212,7 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
                 y4[i] = -col0[i] * s4 + col2[i] * c4;
                 z4[i] = -m[i];
             }
-            double a2 = atan2(sqrt(col2[0] * col2[0] + col2[1] * col2[1]), col2[2]);
+            double sin2 = sqrt(col2[0] * col2[0] + col2[1] * col2[1]), a2 = atan2(sin2, col2[2]);
             double m_s[2];
             int stop_s[2], need = 0;
             for (int is = 0; is < 2; is++) {
@@ -213,7 +233,9 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
             }
             double q6 = wrap(atan2(dot(y4, x6), -dot(y4, P->z7)), lo[5], weps);
             double q5 = wrap(atan2(dot(x4, z6), dot(z4, z6)), lo[4], weps);
-            double a1 = atan2(col2[1], col2[0]), a3 = atan2(m[2], -col0[2]);
+            /* q1 = atan2(r23, r13), q3 = σ − q1 with σ = q1 + q3 = atan2(r21 − r12, r11 + r22):
+             * exact at any q2 (closed_form.py, step 5) */
+            double a1 = atan2(col2[1], col2[0]), sig = atan2(col0[1] - m[0], col0[0] + m[1]);
             double t6 = jmargin(prm, 5, q6), t5 = jmargin(prm, 4, q5);
             for (int is = 0; is < 2; is++) {
                 int b = bb + is;
@@ -222,7 +244,8 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
                 int st = stop_s[is];
                 double *qb = q + 7 * b;
                 double q1 = is == 0 ? a1 : (a1 > 0.0 ? a1 - PI : a1 + PI);
-                double q3 = is == 0 ? a3 : (a3 > 0.0 ? a3 - PI : a3 + PI);
+                double q3 = sig - q1;
+                if (sin2 < prm[PRM_CONT]) centre_split(prm, q1 + q3, &q1, &q3); /* the shoulder's continuum */
                 qb[0] = wrap(q1, lo[0], weps);
                 qb[1] = is == 0 ? a2 : -a2;
                 qb[2] = wrap(q3, lo[2], weps);
@@ -678,6 +701,70 @@ static void scan_free(Scan *sc) {
     sc->iv = NULL;
 }
 
+/* intervals._pole_rd: r = (r13, r23) = sin q2 (cos q1, sin q1) of branch b (s = +1) at x, and
+ * its central difference d */
+static void pole_rd(const double *prm, const Pose *P, double x, int b, double r[2], double d[2]) {
+    double h = prm[PRM_POLE_STEP], v[3][2];
+    for (int k = 0; k < 3; k++) {
+        double q[56], M[8];
+        point(prm, P, k == 0 ? x : k == 1 ? x + h : x - h, 1, b, q, M);
+        const double *qb = q + 7 * b;
+        double s2 = sin(qb[1]);
+        v[k][0] = s2 * cos(qb[0]);
+        v[k][1] = s2 * sin(qb[0]);
+    }
+    for (int i = 0; i < 2; i++) {
+        r[i] = v[0][i];
+        d[i] = (v[1][i] - v[2][i]) / (2.0 * h);
+    }
+}
+
+/* intervals.shoulder_events: from every grid minimum of |q2| below near_pole along a curve
+ * (e, ψ) (a shoulder branch live there), Gauss–Newton on r for the closest approach q7* of z3
+ * to z1; q7* and q7* + (ε/k) tan(jπ/16), j = ±1…±7, into out (ε = |r|, k = |dr/dq7| there) */
+static int shoulder_events(const double *prm, const Pose *P, const Grid *g, Vec *out) {
+    double skip = -prm[PRM_SKIP], cont = prm[PRM_CONT];
+    int m = g->n, iters = (int)prm[PRM_POLE_ITERS];
+    for (int c = 0; c < 4; c++) {
+        int b0 = 2 * c, b1 = 2 * c + 1;
+        for (int i = 0; i < m; i++) {
+            double a2[3];
+            for (int k = -1; k <= 1; k++) {
+                int j = i + k;
+                a2[k + 1] = INFINITY;
+                if (j < 0 || j >= m) continue;
+                const double *Mj = g->M + 8 * j, *qj = g->q + 56 * g->qi[j];
+                if (Mj[b0] >= skip) a2[k + 1] = fabs(qj[7 * b0 + 1]);
+                else if (Mj[b1] >= skip) a2[k + 1] = fabs(qj[7 * b1 + 1]);
+            }
+            if (!(a2[1] < prm[PRM_NEAR_POLE]) || a2[0] < a2[1] || a2[2] < a2[1]) continue;
+            double lo = g->t[i > 0 ? i - 1 : 0], hi = g->t[i + 1 < m ? i + 1 : m - 1], x = g->t[i];
+            double r[2], d[2];
+            for (int it = 0; it < iters; it++) {
+                pole_rd(prm, P, x, b0, r, d);
+                double dd = d[0] * d[0] + d[1] * d[1];
+                if (hypot(r[0], r[1]) < cont || !(dd > 0.0)) break;
+                double xn = clamp(x - (r[0] * d[0] + r[1] * d[1]) / dd, lo, hi);
+                int done = fabs(xn - x) <= 1e-15;
+                x = xn;
+                if (done) break;
+            }
+            pole_rd(prm, P, x, b0, r, d);
+            double eps = hypot(r[0], r[1]), k = hypot(d[0], d[1]);
+            if (!(eps < prm[PRM_POLE_FAR]) || !(k > 0.0)) continue;
+            if (!vec_push(out, x)) return 0;
+            double w = eps / k;
+            if (w >= prm[PRM_POLE_MIN])
+                for (int j = 1; j < 8; j++)
+                    for (int sg = -1; sg <= 1; sg += 2) {
+                        double y = x + sg * w * tan(j * PI / 16.0);
+                        if (lo < y && y < hi && !vec_push(out, y)) return 0;
+                    }
+        }
+    }
+    return 1;
+}
+
 static int run_scan(const double *prm, const Pose *P, double a, double b, int n_grid, Scan *sc) {
     memset(sc, 0, sizeof(*sc));
     sc->g = WORK;
@@ -685,7 +772,15 @@ static int run_scan(const double *prm, const Pose *P, double a, double b, int n_
     memset(&WORK, 0, sizeof(WORK)); /* the scan owns it until scan_free */
     if (a > b) return 1;
     Vec extra = {0, 0, NULL};
-    int okay = build_grid(prm, P, a, b, n_grid, &sc->g) && subdivide(prm, P, &sc->g) && hidden(prm, P, &sc->g, &extra);
+    Vec pole = {0, 0, NULL};
+    int okay = build_grid(prm, P, a, b, n_grid, &sc->g) && subdivide(prm, P, &sc->g) &&
+               shoulder_events(prm, P, &sc->g, &pole);
+    if (okay && pole.n) {
+        qsort(pole.v, pole.n, sizeof(double), cmp_double);
+        okay = grid_merge(prm, P, &sc->g, pole.v, pole.n);
+    }
+    free(pole.v);
+    okay = okay && hidden(prm, P, &sc->g, &extra);
     if (okay && extra.n) {
         qsort(extra.v, extra.n, sizeof(double), cmp_double);
         okay = grid_merge(prm, P, &sc->g, extra.v, extra.n);
@@ -796,17 +891,20 @@ static double shoulder_sum(const Pose *P, const double *q) {
     return atan2(R03[1][0] - R03[0][1], R03[0][0] + R03[1][1]);
 }
 
-/* closed_form.split_shoulder: 1 with (q1, q3) written, 0 when no split fits the limits */
-static int split_shoulder(const double *prm, double total, double r1, double r3, double *q1, double *q3) {
+/* closed_form.split_shoulder: 1 with (q1, q3) written, 0 when no split fits the limits; nearest
+ * to (r1, r3) in the norm w1 (q1 − r1)² + w3 (q3 − r3)² */
+static int split_shoulder(const double *prm, double total, double r1, double r3, double w1, double w3, double *q1,
+                          double *q3) {
     double lo1 = prm[PRM_LO], hi1 = prm[PRM_HI], lo3 = prm[PRM_LO + 2], hi3 = prm[PRM_HI + 2];
+    if (!(w1 + w3 > 0.0)) w1 = w3 = 1.0;
     int found = 0;
     double best = 0.0;
     for (int k = -3; k <= 3; k++) {
         double t = total + TWO_PI * k;
         double a = dmax(lo1, t - hi3), b = dmin(hi1, t - lo3);
         if (a > b) continue;
-        double x = dmin(dmax(0.5 * (t + r1 - r3), a), b);
-        double d = (x - r1) * (x - r1) + (t - x - r3) * (t - x - r3);
+        double x = dmin(dmax((w1 * r1 + w3 * (t - r3)) / (w1 + w3), a), b);
+        double d = w1 * (x - r1) * (x - r1) + w3 * (t - x - r3) * (t - x - r3);
         if (!found || d < best) {
             best = d;
             *q1 = x;
@@ -818,13 +916,15 @@ static int split_shoulder(const double *prm, double total, double r1, double r3,
 }
 
 /* PandaIK._split for one clipped row: at |sin q2| < split re-split q1 + q3 nearest to
- * (r1, r3), kept when the result passes check_one */
-static void split_row(const double *prm, const Pose *P, const double *T, double defect, double *x, double r1,
-                      double r3) {
+ * (qr[0], qr[2]) in the weights wt (to (0, 0) in the unit weights for NULL), kept when the
+ * result passes check_one */
+static void split_row(const double *prm, const Pose *P, const double *T, double defect, double *x, const double *qr,
+                      const double *wt) {
     if (!(fabs(sin(x[1])) < prm[PRM_SPLIT])) return;
     double y[7], q1 = 0.0, q3 = 0.0;
     memcpy(y, x, sizeof(y));
-    if (!split_shoulder(prm, shoulder_sum(P, x), r1, r3, &q1, &q3)) return;
+    double r1 = qr ? qr[0] : 0.0, r3 = qr ? qr[2] : 0.0, w1 = wt ? wt[0] : 1.0, w3 = wt ? wt[2] : 1.0;
+    if (!split_shoulder(prm, shoulder_sum(P, x), r1, r3, w1, w3, &q1, &q3)) return;
     y[0] = q1;
     y[2] = q3;
     if (check_one(prm, T, y, defect)) memcpy(x, y, sizeof(y));
@@ -865,7 +965,8 @@ static double golden_dist(const double *prm, const Pose *P, double a, double b, 
     Objective o = {prm, P, br, 1.0, qr, wt};
     double fmin;
     int stopped;
-    return brent_min(dist_objective, &o, a, b, prm[PRM_XTOL], 100, NULL, &fmin, &stopped);
+    /* relative to the bracket in the narrow cells around a shoulder event */
+    return brent_min(dist_objective, &o, a, b, dmin(prm[PRM_XTOL], 1e-6 * (b - a)), 100, NULL, &fmin, &stopped);
 }
 
 typedef struct {
@@ -927,7 +1028,7 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
             double x[7];
             memcpy(x, q + 7 * br, sizeof(x));
             clip_row(prm, x);
-            split_row(prm, &P, T, defect, x, qr[0], qr[2]);
+            split_row(prm, &P, T, defect, x, qr, wt);
             consider(&best, dist2(x, qr, wt), t_ref, br, x);
             have_ref = 1;
         }
@@ -956,7 +1057,7 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
                 double x[7], d = dist_at(prm, &P, iv[2 * k + e], br, qr, wt, x);
                 if (!isfinite(d)) continue;
                 /* a singular shoulder split as the answer will be (an end at a limit) */
-                split_row(prm, &P, T, defect, x, qr[0], qr[2]);
+                split_row(prm, &P, T, defect, x, qr, wt);
                 consider(&best, dist2(x, qr, wt), iv[2 * k + e], br, x);
             }
         int kk = 0;
@@ -969,6 +1070,10 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
                 dnext = dist2(x, qr, wt); /* from the unclipped angles, as the reference's grid */
                 clip_row(prm, x);
                 consider(&best, dist2(x, qr, wt), g->t[i], br, x);
+                if (fabs(sin(x[1])) < prm[PRM_SPLIT]) { /* a shoulder event, split as the answer will be */
+                    split_row(prm, &P, T, defect, x, qr, wt);
+                    consider(&best, dist2(x, qr, wt), g->t[i], br, x);
+                }
             }
             /* grid point i − 1 is a local minimum of D along the branch */
             int c = i - 1;
@@ -1017,7 +1122,7 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
         } else {
             memcpy(q_out, best.q, sizeof(best.q));
             clip_row(prm, q_out);
-            split_row(prm, &P, T, defect, q_out, qr[0], qr[2]);
+            split_row(prm, &P, T, defect, q_out, qr, wt);
             info[0] = best.br;
             info[1] = best.t;
             info[2] = dist2(q_out, qr, wt);
@@ -1105,7 +1210,7 @@ int panda_solve(const double *prm, const double *T, double pose_tol, double t, d
         double *x = q + 7 * k;
         memcpy(x, all + 7 * b, 7 * sizeof(double));
         clip_row(prm, x);
-        split_row(prm, &P, T, defect, x, 0.0, 0.0);
+        split_row(prm, &P, T, defect, x, NULL, NULL);
         int dup = 0;
         for (int i = 0; i < k && !dup; i++) {
             double dev = 0.0;

@@ -116,18 +116,18 @@ class PandaIK:
         rows = np.clip(rows, self.lower, self.upper)
         return self._split(rows, ref, T)
 
-    def _split(self, rows: np.ndarray, ref, T) -> np.ndarray:
+    def _split(self, rows: np.ndarray, ref, T, wts=None) -> np.ndarray:
         """Re-split the singular shoulders of ``rows`` nearest to ``ref`` within the limits.
 
         At |sin q2| < 1e-6 only q1 + q3 is well determined (:func:`shoulder_sum`): re-split
-        it nearest to ``ref`` (to (0, 0) without one) within the limits
+        it nearest to ``ref`` (to (0, 0) without one) in the ``wts`` norm within the limits
         (:func:`split_shoulder`), kept where it still reproduces the pose T.
         """
         R7 = None
         for r in rows:
             if abs(math.sin(r[1])) < SINGULAR_SPLIT:
                 R7 = flange(self.params, T)[0] if R7 is None else R7
-                sp = split_shoulder(self.params, shoulder_sum(self.params, R7, r), ref)
+                sp = split_shoulder(self.params, shoulder_sum(self.params, R7, r), ref, wts)
                 if sp is not None:
                     new = r.copy()
                     new[0], new[2] = sp
@@ -324,7 +324,7 @@ class PandaIK:
         if restrict is None or restrict[0] <= t_ref <= restrict[1]:
             q0, M0 = evaluate(self.params, R7, P7, np.array([t_ref]))
             for b in np.flatnonzero(M0[0] >= 0):
-                row = self._split(np.clip(q0[0, b][None], self.lower, self.upper), q_ref, T)[0]
+                row = self._split(np.clip(q0[0, b][None], self.lower, self.upper), q_ref, T, wts)[0]
                 cands.append((float(np.sum(wts * (row - q_ref) ** 2)), t_ref, int(b), row))
             if cands and wts[6] > 0:
                 U = min(c[0] for c in cands)
@@ -345,7 +345,7 @@ class PandaIK:
                 q_end, M_end = evaluate(self.params, R7, P7, t_end)
                 for t_e, row, m in zip(t_end, q_end[:, b], M_end[:, b], strict=True):
                     if m >= 0:  # a singular shoulder split as the answer will be (an end at a limit)
-                        row = self._split(np.clip(row, self.lower, self.upper)[None], q_ref, T)[0]
+                        row = self._split(np.clip(row, self.lower, self.upper)[None], q_ref, T, wts)[0]
                         cands.append((float(np.sum(wts * (row - q_ref) ** 2)), float(t_e), b, row))
         D = np.where(sc.ok, (wts * (sc.q - q_ref) ** 2).sum(axis=-1), np.inf)
         for b in range(N_BRANCHES):
@@ -355,6 +355,10 @@ class PandaIK:
                 continue
             k = int(fin[np.argmin(d[fin])])
             cands.append((float(d[k]), float(sc.theta[k]), b, sc.q[k, b]))
+            # a singular shoulder on the grid (a shoulder event) split as the answer will be
+            for k in fin[np.abs(np.sin(sc.q[fin, b, 1])) < SINGULAR_SPLIT]:
+                row = self._split(np.clip(sc.q[k, b], self.lower, self.upper)[None], q_ref, T, wts)[0]
+                cands.append((float(np.sum(wts * (row - q_ref) ** 2)), float(sc.theta[k]), b, row))
         # local minima of D along each branch inside an interval, searched over their two cells
         starts, ends, brs = [], [], []
         inf = np.full((1, N_BRANCHES), np.inf)
@@ -379,7 +383,8 @@ class PandaIK:
         if not cands:
             raise Unreachable(self.why_unreachable(T))
         best = min(cands, key=lambda c: c[0])
-        q = self._split(np.clip(np.array(best[3], dtype=float)[None], self.lower, self.upper), q_ref, T)[0]
+        q = np.clip(np.array(best[3], dtype=float)[None], self.lower, self.upper)
+        q = self._split(q, q_ref, T, wts)[0]
         return q, best[2], best[1], False
 
     def _golden_min(self, R7, P7, a, b, br, q_ref, wts):
