@@ -5,7 +5,8 @@ independent random in-limit q_ref (seeded):
 
 * ``nearest(fk(q), q_ref)`` must succeed, reproduce the pose (Pinocchio FK, ``arm.fk``) to
   1e-9 (position [m] and every rotation entry), stay within the limits, and be no farther
-  from q_ref than q (+1e-9);
+  from q_ref than q (+1e-9); timed with the random q_ref and with a near one
+  (q + N(0, 0.05²) per joint, clipped), wall-clock and thread CPU time;
 * ``solve(fk(q), q[6])`` must contain q (to 1e-8) and every row must reproduce the pose;
 * the intervals of a subset are checked against a dense scan of q7 (every solution of the
   scan checked by forward kinematics in ``solve_batch``): a scan point whose feasibility
@@ -17,10 +18,18 @@ independent random in-limit q_ref (seeded):
   limits on, seeded at q_ref) solves the same poses: one IK solution per pose, not the
   nearest of all solutions, on an ETS built from the same joint placements.
 
-Timings are medians of single calls (perf_counter; the machine is shared: its load
-average is printed).
+* with ``--singular N``: on example-robot-data's URDF, the same text with pybullet's rounded
+  constants (π/2 written 1.57079632679, long decimals to 11 places) and that with q4's upper
+  limit 0, N seeds per singular family (q2 = 0, q4 at the stretched elbow, q4 = 0 where joint
+  5's axis passes through the shoulder, q6 = 0; the singular joint at its value or within
+  1e-12 … 1e-6 of it, the others uniform 1 % inside their limits): failures of solve (an
+  error), intervals (the seed's q7 left out) and nearest (an error or farther than the seed).
+
+Timings are medians of single calls (perf_counter and thread_time; the machine is shared:
+its load average is printed).
 
     python benchmarks/ik_panda.py [--poses N] [--dense N] [--dense-points N] [--reference N]
+                                  [--singular N]
 """
 
 from __future__ import annotations
@@ -28,12 +37,16 @@ from __future__ import annotations
 import argparse
 import importlib.metadata
 import os
+import re
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 import planner as pl
 from planner.ik.panda import PandaIK
+from planner.ik.panda.closed_form import constants
 
 TIPS = ("panda_link8", "panda_hand", "panda_hand_tcp")
 
@@ -116,19 +129,27 @@ def run_tip(tip: str, args) -> dict:
     Ts = arm.fk_batch(Q)
     load0 = os.getloadavg()
     fails = {"error": 0, "pose": 0, "limits": 0, "farther": 0}
-    t_near, t_solve, t_iv = [], [], []
+    t_near, c_near, t_solve, t_iv = [], [], [], []
     solve_bad = 0
     for q, r, T in zip(Q, R, Ts, strict=True):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         try:
             s = ik.nearest(T, r)
         except pl.PlannerError:
             fails["error"] += 1
             continue
+        c_near.append(time.thread_time() - c0)
         t_near.append(time.perf_counter() - t0)
         fails["pose"] += _pose_error(arm, s, T) > 1e-9
         fails["limits"] += bool(np.any(s < arm.lower) or np.any(s > arm.upper))
         fails["farther"] += np.linalg.norm(s - r) > np.linalg.norm(q - r) + 1e-9
+    near = np.clip(Q + rng.normal(0.0, 0.05, Q.shape), arm.lower, arm.upper)
+    t_close, near_bad = [], 0
+    for q, r, T in zip(Q[: args.timing], near[: args.timing], Ts[: args.timing], strict=True):
+        t0 = time.perf_counter()
+        s = ik.nearest(T, r)
+        t_close.append(time.perf_counter() - t0)
+        near_bad += np.linalg.norm(s - r) > np.linalg.norm(q - r) + 1e-9 or _pose_error(arm, s, T) > 1e-9
     for q, T in zip(Q[: args.timing], Ts[: args.timing], strict=True):
         t0 = time.perf_counter()
         rows = ik.solve(T, q[6])
@@ -151,6 +172,9 @@ def run_tip(tip: str, args) -> dict:
         "ok": args.poses - sum(fails.values()),
         "fails": fails,
         "nearest_us": _median_us(t_near),
+        "nearest_cpu_us": _median_us(c_near),
+        "near_us": _median_us(t_close),
+        "near_bad": int(near_bad),
         "solve_us": _median_us(t_solve),
         "intervals_us": _median_us(t_iv),
         "solve_bad": solve_bad,
@@ -179,6 +203,60 @@ def run_tip(tip: str, args) -> dict:
     return out
 
 
+def _variants(folder: Path) -> dict[str, PandaIK]:
+    """PandaIK on example-robot-data's Panda URDF and on its text as pybullet writes it (tip panda_link8)."""
+    text = Path(_urdf()).read_text()
+    rounded = re.sub(r"-?\d+\.\d{12,}", lambda m: f"{float(m.group()):.11f}", text)
+    zero = 'lower="-3.0718" upper="0.0"'
+    out = {}
+    for name, body in (
+        ("example-robot-data", text),
+        ("rounded", rounded),
+        ("rounded, q4 upper 0", rounded.replace('lower="-3.0718" upper="-0.0698"', zero)),
+    ):
+        path = folder / (re.sub(r"\W+", "_", name) + ".urdf")
+        path.write_text(body)
+        out[name] = PandaIK(pl.robots.from_urdf(str(path), tip="panda_link8"))
+    return out
+
+
+def _singular_family(ik, j: int, value: float, n: int, seed: int) -> dict:
+    """Failures on n seeds with joint j at (or within 1e-12 … 1e-6 of) its singular value."""
+    rng = np.random.default_rng(seed)
+    fails = {"solve": 0, "intervals": 0, "nearest": 0}
+    for _ in range(n):
+        q = ik.lower + rng.uniform(0.01, 0.99, 7) * (ik.upper - ik.lower)
+        off = 0.0 if rng.random() < 0.3 else rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(-12, -6)
+        q[j] = min(max(value + off, ik.lower[j]), ik.upper[j])
+        r = rng.uniform(ik.lower, ik.upper)
+        T = ik.arm.fk(q)
+        try:
+            ik.solve(T, q[6])
+        except pl.PlannerError:
+            fails["solve"] += 1
+        ivs = ik.intervals(T)
+        fails["intervals"] += not any(lo - 1e-9 <= q[6] <= hi + 1e-9 for lo, hi in ivs)
+        try:
+            s = ik.nearest(T, r)
+            fails["nearest"] += float(np.sum((s - r) ** 2)) > float(np.sum((q - r) ** 2)) + 1e-9
+        except pl.PlannerError:
+            fails["nearest"] += 1
+    return fails
+
+
+def run_singular(n: int, seed: int) -> list[tuple[str, str, dict]]:
+    """The singular families on each URDF variant: failure counts of solve, intervals, nearest."""
+    rows = []
+    with tempfile.TemporaryDirectory() as folder:
+        for name, ik in _variants(Path(folder)).items():
+            families = {"q2 = 0": (1, 0.0), "q4 stretched": (3, constants(ik.params)[2]), "q6 = 0": (5, 0.0)}
+            if ik.upper[3] >= 0.0:
+                families = {"q4 = 0 (axis 5 through the shoulder)": (3, 0.0), **families}
+            for fam, (j, value) in families.items():
+                rows.append((name, fam, _singular_family(ik, j, value, n, seed)))
+    return rows
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--poses", type=int, default=10_000, help="random poses per tip")
@@ -186,6 +264,7 @@ def main(argv=None) -> None:
     parser.add_argument("--dense", type=int, default=200, help="poses whose intervals meet a dense scan")
     parser.add_argument("--dense-points", type=int, default=100_001, help="q7 values of the dense scan")
     parser.add_argument("--reference", type=int, default=50, help="poses compared with the NumPy reference")
+    parser.add_argument("--singular", type=int, default=200, help="seeds per singular family and URDF")
     parser.add_argument("--seed", type=int, default=2026)
     args = parser.parse_args(argv)
     print(f"{os.cpu_count()} cores, shared; seed {args.seed}")
@@ -195,7 +274,9 @@ def main(argv=None) -> None:
         fails = {k: int(v) for k, v in r["fails"].items()}
         print(
             f"{tip} (compiled: {r['compiled']}; load average {l0[0]:.2f} at start, {l1[0]:.2f} at end):\n"
-            f"  nearest ok {r['ok']}/{r['n']} (failures {fails}); median nearest {r['nearest_us']:.0f} us\n"
+            f"  nearest ok {r['ok']}/{r['n']} (failures {fails}); median nearest, random q_ref "
+            f"{r['nearest_us']:.0f} us (thread CPU {r['nearest_cpu_us']:.0f} us), near q_ref "
+            f"{r['near_us']:.0f} us ({r['near_bad']} farther than q or off the pose)\n"
             f"  solve at q[6] ({args.timing} poses): median {r['solve_us']:.1f} us, {r['solve_bad']} "
             f"without q or with a row off the pose; median intervals {r['intervals_us']:.0f} us\n"
             f"  intervals vs dense scan ({args.dense_points} q7 x 8 branches) on {args.dense} poses: "
@@ -212,6 +293,11 @@ def main(argv=None) -> None:
             )
         else:
             print("  rtb ik_LM: roboticstoolbox-python not importable in this interpreter")
+    if args.singular:
+        load0 = os.getloadavg()[0]
+        print(f"singular families ({args.singular} seeds each; load average {load0:.2f}):")
+        for name, fam, fails in run_singular(args.singular, args.seed):
+            print(f"  {name:22s} {fam:38s} failures {fails}")
 
 
 if __name__ == "__main__":

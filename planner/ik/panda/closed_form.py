@@ -30,7 +30,11 @@ i.e. the base frame moved by joint 1's placement, so that the shoulder S is the 
 
        cos ψ = −w4y (Ŵ·z6) / (w4x |h|),   ψ = ±acos(·)       (margin 1 − |cos ψ|),
 
-   and R03 = Ŵ p̂ᵀ + m ŷᵀ + (Ŵ × m) k̂ᵀ.
+   and R03 = Ŵ p̂ᵀ + m ŷᵀ + (Ŵ × m) k̂ᵀ. Where w4x = a4 cos q4 + a5 + d3 sin q4 = 0 (joint
+   5's axis through the shoulder: q4 = 0 on the Panda, within pybullet's limits) and
+   Ŵ·z6 = 0 this reads 0 = 0: the **elbow's continuum**, every arm plane holds, q5 turning
+   with it (|(w4x |h|, w4y Ŵ·z6)| < ELBOW_CONTINUUM; :func:`_free_plane` takes, per shoulder
+   flip, the plane of the largest margin of q1, q2, q3, q5 to their limits).
 5. **The shoulder** q1, q2, q3: R03 = Rz(q1) Ry(q2) Rz(q3) (joint placements Rx(∓π/2)),
    a ZYZ decomposition with two branches (shoulder flip) s = ±1:
 
@@ -71,15 +75,26 @@ __all__ = [
     "shoulder_sum",
     "SINGULAR_SPLIT",
     "CONTINUUM",
+    "ELBOW_CONTINUUM",
+    "joint_margins",
+    "elbow_g",
+    "free_plane_rows",
+    "wrapped",
     "centre_split",
     "constants",
 ]
 
 N_BRANCHES = 8
 REACH_TOL = 1e-12  # |x| ≤ 1 + this (and |cos ψ| ≤ 1 + this) counts as in reach (rounding; clamped)
+SNAP = 1e-15  # |x| (and |cos ψ|) within this of 1 is taken as 1 (rounding; see _snap)
 LIMIT_TOL = 1e-10  # rad: a joint this close outside its limit counts as within (and is clipped)
+SKIP = 0.5  # rad: the q7 search's margin stops at the first term below −SKIP (planner.ik.panda.intervals)
 SINGULAR_SPLIT = 1e-6  # |sin q2| below this: the shoulder is singular, q1 + q3 is re-split (PandaIK)
 CONTINUUM = 1e-10  # sin q2 below this: the shoulder is on its continuum (any split of q1 + q3 holds)
+ELBOW_CONTINUUM = 1e-10  # m: |(w4x |h|, w4y Ŵ·z6)| below this: the elbow is on its continuum (any ψ)
+_FREE_GRID = 64  # arm planes tried on the elbow's continuum, then refined
+_FREE_ITERS = 50
+_GOLD = 0.5 * (math.sqrt(5.0) - 1.0)
 _WRAP_EPS = 1e-9
 _TWO_PI = 2.0 * math.pi
 
@@ -112,13 +127,14 @@ def _wrap(x: np.ndarray, lo: float) -> np.ndarray:
 
 
 def _snap(x: np.ndarray) -> np.ndarray:
-    """Clip the acos argument x to [−1, 1], and to ±1 within REACH_TOL of it.
+    """Clip the acos argument x to [−1, 1], and to ±1 within SNAP (a few roundings) of it.
 
     Near ±1 acos is √-sensitive (a rounding of 1e-16 in x moves acos by 1.5e-8), so a pose
-    made at x = ±1 (the stretched elbow, a merged arm plane) gets its branches back exactly,
-    met to ~1e-12 m.
+    made at x = ±1 (the stretched elbow, a merged arm plane) gets its branches back exactly.
+    The band is no wider than rounding: at 1 − x = 5e-13 (q4 within 1e-6 of the stretched
+    elbow) snapping would move q4 by that 1e-6 and push a joint on its limit out of it.
     """
-    return np.where(np.abs(x) >= 1.0 - REACH_TOL, np.sign(x), x)
+    return np.where(np.abs(x) >= 1.0 - SNAP, np.sign(x), x)
 
 
 def _cross(a, b):
@@ -158,7 +174,6 @@ def branches(p: PandaParams, R7: np.ndarray, P7: np.ndarray, q7) -> tuple[np.nda
     n = q7.shape[0]
     R7 = np.broadcast_to(R7, (n, 3, 3))
     P7 = np.broadcast_to(P7, (n, 3))
-    lo = p.lower
     K, R4, phi4 = constants(p)
     c7, s7 = np.cos(q7)[:, None], np.sin(q7)[:, None]
     x7, y7, z7 = R7[:, :, 0], R7[:, :, 1], R7[:, :, 2]
@@ -189,40 +204,157 @@ def branches(p: PandaParams, R7: np.ndarray, P7: np.ndarray, q7) -> tuple[np.nda
     sps = np.sqrt(1.0 - cps * cps)
     sps = np.stack([sps, -sps], axis=2)  # (n, 2e, 2ψ)
     m = cps[:, :, None, None] * e1[:, None, None, :] + sps[..., None] * e2[:, None, None, :]  # (n,2,2,3)
-    Whb = np.broadcast_to(Wh[:, None, None, :], m.shape)
-    n_ = _cross(Whb, m)  # Ŵ × m
-    pxb, pzb, pnb = (v[:, :, None, None] for v in (px, pz, pn))
-    col0 = (Whb * pxb - n_ * pzb) / pnb  # R03 x3
-    col2 = (Whb * pzb + n_ * pxb) / pnb  # R03 z3
-    c4b, s4b = c4[:, :, None, None], s4[:, :, None, None]
-    x4 = col0 * c4b + col2 * s4b
-    y4 = -col0 * s4b + col2 * c4b
-    z4 = -m
-    z6b, x6b, z7b = (v[:, None, None, :] for v in (z6, x6, z7))
-    q5 = np.arctan2(_dot(x4, z6b), _dot(z4, z6b))
-    q6 = np.arctan2(_dot(y4, x6b), -_dot(y4, z7b))
-    r13, r23, r33 = col2[..., 0], col2[..., 1], col2[..., 2]
-    sigma = np.arctan2(col0[..., 1] - m[..., 0], col0[..., 0] + m[..., 1])  # q1 + q3 (step 5)
-    sin2 = np.hypot(r13, r23)
-    out = np.empty((n, 2, 2, 2, 7))
-    for i_s, sg in enumerate((1.0, -1.0)):
-        q1 = np.arctan2(sg * r23, sg * r13)
-        out[:, :, :, i_s, 0] = q1
-        out[:, :, :, i_s, 1] = sg * np.arctan2(sin2, r33)
-        out[:, :, :, i_s, 2] = sigma - q1
-    out[..., 3] = np.broadcast_to(q4[:, :, None, None], (n, 2, 2, 2))
-    out[..., 4] = q5[..., None]
-    out[..., 5] = q6[..., None]
-    out[..., 6] = q7[:, None, None, None]
-    for i, ie, ip in zip(*np.nonzero(sin2 < CONTINUUM), strict=True):  # on the shoulder's continuum
-        for i_s in range(2):
-            out[i, ie, ip, i_s, [0, 2]] = centre_split(p, out[i, ie, ip, i_s, 0] + out[i, ie, ip, i_s, 2])
+    elbow = (c4, s4, px, pz, pn, q4)
+    frame = (Wh, z6, x6, z7, q7)
+    out = _plane_rows(p, tuple(v[:, :, None] for v in elbow), tuple(v[:, None, None] for v in frame), m)
+    if p.elbow_singular:  # on the elbow's continuum: the arm plane is free
+        g1, g2 = w4x * hn, w4y * _dot(Wh, z6)[:, None]
+        for i, ie in zip(*np.nonzero(np.hypot(g1, g2) < ELBOW_CONTINUUM), strict=True):
+            out[i, ie] = _free_plane(
+                p, tuple(v[i, ie] for v in elbow), tuple(v[i] for v in frame), e1[i], e2[i]
+            )
+            m_psi[i, ie] = 1.0
     q = out.reshape(n, N_BRANCHES, 7)
-    for j in (0, 2, 3, 4, 5):
-        q[..., j] = _wrap(q[..., j], lo[j])
+    q[:] = wrapped(p, q)
     m_reach = np.repeat(m_reach[:, None], N_BRANCHES, axis=1)
     m_psi = np.repeat(m_psi, 4, axis=1)
     return q, m_reach, m_psi
+
+
+def wrapped(p: PandaParams, q: np.ndarray) -> np.ndarray:
+    """Return q (…, 7) with q1, q3 … q6 wrapped into their ranges' turns."""
+    q = q.copy()
+    for j in (0, 2, 3, 4, 5):
+        q[..., j] = _wrap(q[..., j], p.lower[j])
+    return q
+
+
+def joint_margins(p: PandaParams, q: np.ndarray) -> np.ndarray:
+    """Return the signed distance [rad] of q1…q6 (…, 6) to their ranges, > 0 inside.
+
+    For the angles wrapped into their range's turn (all but q2) it is the distance around
+    the circle to the nearer limit, min(q − lower, upper − q) inside and
+    −min(q − upper, lower + 2π − q) outside (continuous across the wrap); for q2 ∈ [−π, π]
+    the distance along the line.
+    """
+    x, lo, hi = q[..., :6], p.lower[:6], p.upper[:6]
+    inside = np.minimum(x - lo, hi - x)
+    outside = -np.minimum(x - hi, lo + 2.0 * math.pi - x)
+    circular = np.array([True, False, True, True, True, True])
+    return np.where((x <= hi) | ~circular, inside, outside)
+
+
+def _plane_rows(p: PandaParams, elbow: tuple, frame: tuple, m: np.ndarray) -> np.ndarray:
+    """Return the rows (…, 2, 7) of the two shoulder flips s = ±1 (steps 4–6), unwrapped.
+
+    The elbow (c4, s4, px, pz, pn, q4), the frame (Ŵ, z6, x6, z7 (…, 3), q7) and the
+    arm-plane normal m (…, 3) broadcast together.
+    """
+    c4, s4, px, pz, pn, q4 = elbow
+    Wh, z6, x6, z7, q7 = frame
+    n_ = _cross(np.broadcast_to(Wh, m.shape), m)  # Ŵ × m
+    col0 = (Wh * px[..., None] - n_ * pz[..., None]) / pn[..., None]  # R03 x3
+    col2 = (Wh * pz[..., None] + n_ * px[..., None]) / pn[..., None]  # R03 z3
+    x4 = col0 * c4[..., None] + col2 * s4[..., None]
+    y4 = -col0 * s4[..., None] + col2 * c4[..., None]
+    z4 = -m
+    q5 = np.arctan2(_dot(x4, z6), _dot(z4, z6))
+    q6 = np.arctan2(_dot(y4, x6), -_dot(y4, z7))
+    r13, r23, r33 = col2[..., 0], col2[..., 1], col2[..., 2]
+    sigma = np.arctan2(col0[..., 1] - m[..., 0], col0[..., 0] + m[..., 1])  # q1 + q3 (step 5)
+    sin2 = np.hypot(r13, r23)
+    out = np.empty(q5.shape + (2, 7))
+    for i_s, sg in enumerate((1.0, -1.0)):
+        q1 = np.arctan2(sg * r23, sg * r13)
+        out[..., i_s, 0] = q1
+        out[..., i_s, 1] = sg * np.arctan2(sin2, r33)
+        out[..., i_s, 2] = sigma - q1
+    out[..., 3] = np.broadcast_to(q4, q5.shape)[..., None]
+    out[..., 4] = q5[..., None]
+    out[..., 5] = q6[..., None]
+    out[..., 6] = np.broadcast_to(q7, q5.shape)[..., None]
+    for idx in zip(*np.nonzero(sin2 < CONTINUUM), strict=True):  # on the shoulder's continuum
+        for i_s in range(2):
+            out[idx + (i_s, [0, 2])] = centre_split(p, out[idx + (i_s, 0)] + out[idx + (i_s, 2)])
+    return out
+
+
+def _elbow(p: PandaParams, R7, P7, t: np.ndarray, ie: int):
+    """Return steps 2–4 for elbow ie at q7 = t (n,): (live (n,), g (n, 2), elbow, frame, e1, e2).
+
+    g = (w4x |h|, w4y Ŵ·z6) [m] vanishes on the elbow's continuum; ``live``: in reach and
+    q4 within SKIP of its limits (the q7 search's terms).
+    """
+    K, R4, phi4 = constants(p)
+    c7, s7 = np.cos(t)[:, None], np.sin(t)[:, None]
+    x7, y7, z7 = R7[:, 0], R7[:, 1], R7[:, 2]
+    x6 = c7 * x7 - s7 * y7
+    W = P7 - p.a7 * x6
+    z6 = s7 * x7 + c7 * y7
+    r2 = _dot(W, W)
+    x = (r2 - K) / (2.0 * R4)
+    acx = np.arccos(_snap(x))
+    q4u = phi4 + (acx if ie == 0 else -acx)
+    q4, lo4, hi4 = _wrap(q4u, p.lower[3]), p.lower[3], p.upper[3]
+    m4 = np.where(q4 <= hi4, np.minimum(q4 - lo4, hi4 - q4), -np.minimum(q4 - hi4, lo4 + _TWO_PI - q4))
+    live = (1.0 - np.abs(x) + REACH_TOL >= -SKIP) & (m4 + LIMIT_TOL >= -SKIP)
+    c4, s4 = np.cos(q4u), np.sin(q4u)
+    px = p.a4 + p.a5 * c4 - p.d5 * s4
+    pz = p.d3 + p.a5 * s4 + p.d5 * c4
+    pn = np.hypot(px, pz)
+    w4x = px * c4 + pz * s4
+    w4y = -px * s4 + pz * c4
+    Wh = W / np.sqrt(r2)[:, None]
+    h = _cross(z6, Wh)
+    hn = np.sqrt(_dot(h, h))
+    e1 = h / hn[:, None]
+    e2 = _cross(Wh, e1)
+    g = np.stack([w4x * hn, w4y * _dot(Wh, z6)], axis=1)
+    z7b = np.broadcast_to(z7, Wh.shape)
+    return live, g, (c4, s4, px, pz, pn, q4u), (Wh, z6, x6, z7b, t), e1, e2
+
+
+def elbow_g(p: PandaParams, R7, P7, t: np.ndarray, ie: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return (live (n,), g (n, 2)) of elbow ie at q7 = t (n,): see :func:`_elbow`."""
+    live, g = _elbow(p, R7, P7, np.asarray(t, dtype=float).reshape(-1), ie)[:2]
+    return live, g
+
+
+def free_plane_rows(p: PandaParams, R7, P7, t: float, ie: int, psi: np.ndarray) -> np.ndarray:
+    """Return the rows (k, 2s, 7), wrapped, of elbow ie at q7 = t for the arm planes ψ (k,)."""
+    _, _, elbow, frame, e1, e2 = _elbow(p, R7, P7, np.array([t]), ie)
+    m = np.cos(psi)[:, None] * e1 + np.sin(psi)[:, None] * e2
+    return wrapped(p, _plane_rows(p, tuple(v[0] for v in elbow), tuple(v[0] for v in frame), m))
+
+
+def _free_plane(p: PandaParams, elbow, frame, e1, e2) -> np.ndarray:
+    """Return the rows (2ψ, 2s, 7) of an elbow on its continuum (the arm plane free).
+
+    At w4x |h| = w4y Ŵ·z6 = 0 (joint 5's axis through the shoulder, z6 ⟂ Ŵ) every arm plane
+    m = cos ψ e1 + sin ψ e2 holds, q5 turning with it; for each shoulder flip s the ψ of
+    the largest margin of q1, q2, q3, q5 to their limits is taken (on ``_FREE_GRID`` values,
+    refined by golden sections on its two cells), for the ψ-branch i_ψ = i_s.
+    """
+    out = np.empty((2, 2, 7))
+    for i_s in range(2):
+
+        def score(psi, i_s=i_s):
+            m = np.cos(psi)[:, None] * e1 + np.sin(psi)[:, None] * e2
+            rows = wrapped(p, _plane_rows(p, elbow, frame, m)[:, i_s])
+            return joint_margins(p, rows)[:, [0, 1, 2, 4]].min(axis=1), rows
+
+        grid = -math.pi + (2.0 * math.pi / _FREE_GRID) * np.arange(_FREE_GRID)
+        k = int(np.argmax(score(grid)[0]))
+        a, b = grid[k] - 2.0 * math.pi / _FREE_GRID, grid[k] + 2.0 * math.pi / _FREE_GRID
+        for _ in range(_FREE_ITERS):  # golden sections for the maximum
+            x1, x2 = b - _GOLD * (b - a), a + _GOLD * (b - a)
+            f1, f2 = score(np.array([x1, x2]))[0]
+            a, b = (a, x2) if f1 >= f2 else (x1, b)
+        psi = np.array([0.5 * (a + b)])
+        m = np.cos(psi)[:, None] * e1 + np.sin(psi)[:, None] * e2
+        row = _plane_rows(p, elbow, frame, m)[0]
+        out[i_s] = row  # ψ-branch i_s holds both flips at that plane
+    return out
 
 
 def shoulder_sum(p: PandaParams, R7: np.ndarray, q: np.ndarray) -> float:

@@ -5,7 +5,7 @@ For pose T and branch b (:mod:`planner.ik.panda.closed_form`), q7 is feasible wh
     M_b(q7) = min( m_reach + ε_r,  m_ψ + ε_r,  min_{j≤6} δ_j(q_j) + ε_q ) ≥ 0
 
 and lower_7 ≤ q7 ≤ upper_7 (ε_r = REACH_TOL for rounding at the reach events, ε_q =
-LIMIT_TOL; δ_j the signed distance of q_j to its range, :func:`_joint_margins`). The
+LIMIT_TOL; δ_j the signed distance of q_j to its range, :func:`.closed_form.joint_margins`). The
 terms are taken in the order reach, q4, ψ, q2, q6, q5, q1, q3, and M_b is
 the smallest of them up to the first one below −``SKIP`` (rad): an upper bound of the
 smallest of all, with the same sign, that lets the compiled search stop at the first
@@ -31,6 +31,10 @@ and never stop the evaluation. The method:
   in the direction of r, i.e. in q1) join the grid; at ε < CONTINUUM the branch at q7* is
   on the shoulder's continuum (:func:`.closed_form.centre_split`), an isolated point of
   the feasible set when the splits the neighbours take are out of limits;
+* **elbow events** — for an arm whose q4 can reach the elbow's continuum (joint 5's axis
+  through the shoulder, ``PandaParams.elbow_singular``: pybullet's q4 upper limit 0), the
+  same along each elbow for g = (w4x |h|, w4y Ŵ·z6) (:func:`.closed_form.elbow_g`, zero on
+  the continuum, where the arm plane ψ is free and turns by π across the window);
 * **subdivision** — a cell over which Δ > ``_SMOOTH`` rad is split into min(⌈Δ/_SMOOTH⌉,
   ``_SUBDIV``) equal cells, Δ the largest over the branches with M_b ≥ −SKIP at both its
   ends of their *bend* (how far a joint's turn over the cell departs from its rate on the
@@ -54,13 +58,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.ik.panda.closed_form import CONTINUUM, LIMIT_TOL, N_BRANCHES, REACH_TOL, branches, constants
+from planner.ik.panda.closed_form import (
+    CONTINUUM,
+    ELBOW_CONTINUUM,
+    LIMIT_TOL,
+    N_BRANCHES,
+    REACH_TOL,
+    SKIP,
+    branches,
+    constants,
+    elbow_g,
+    joint_margins,
+)
 from planner.ik.panda.structure import PandaParams
 
 __all__ = ["Scan", "scan", "margin", "merge_intervals", "N_GRID", "SKIP", "reach_events"]
 
 N_GRID = 120  # grid cells over q7's range (≈ 48 mrad for the Panda; subdivided where fast)
-SKIP = 0.5  # rad: M_b stops at the first term below −SKIP (module docstring)
 _CLUSTER = 8  # points event ± step·(k/8)², k = 1…7, around each elbow event
 _ORDER = (3, 1, 5, 4, 0, 2)  # the joints after reach, in the order of M_b's terms (q4, q2, q6, q5, q1, q3)
 _SMOOTH = 0.05
@@ -74,6 +88,7 @@ _POLE_STEP = 1e-6  # rad: the central-difference step of dr/dq7 in that search
 _POLE_ITERS = 8
 _POLE_FAR = 0.05  # ε at the closest approach above which the grid resolves the turn of q1 itself
 _POLE_MIN = 1e-13  # rad: ε/k below this puts every tan-spaced point on q7* itself
+_NEAR_ELBOW = 0.1  # m: a grid minimum of |g| (closed_form.elbow_g) below this is searched likewise
 
 
 @dataclass
@@ -101,7 +116,7 @@ def margin(p: PandaParams, q: np.ndarray, m_reach: np.ndarray, m_psi: np.ndarray
     The terms are reach, q4, ψ, q2, q6, q5, q1, q3; M_b is the smallest up to the first
     below −SKIP.
     """
-    jm = _joint_margins(p, q) + LIMIT_TOL  # (…, 8, 6)
+    jm = joint_margins(p, q) + LIMIT_TOL  # (…, 8, 6)
     parts = [m_reach + REACH_TOL, jm[..., 3], m_psi + REACH_TOL] + [jm[..., j] for j in _ORDER[1:]]
     terms = np.stack(parts, axis=-1)
     low = terms < -SKIP
@@ -109,21 +124,6 @@ def margin(p: PandaParams, q: np.ndarray, m_reach: np.ndarray, m_psi: np.ndarray
     running = np.minimum.accumulate(terms, axis=-1)
     M = np.take_along_axis(running, first[..., None], axis=-1)[..., 0]
     return np.where(np.isnan(M), -np.inf, M)
-
-
-def _joint_margins(p: PandaParams, q: np.ndarray) -> np.ndarray:
-    """Return the signed distance [rad] of q1…q6 (…, 6) to their ranges, > 0 inside.
-
-    For the angles wrapped into their range's turn (all but q2) it is the distance around
-    the circle to the nearer limit, min(q − lower, upper − q) inside and
-    −min(q − upper, lower + 2π − q) outside (continuous across the wrap); for q2 ∈ [−π, π]
-    the distance along the line.
-    """
-    x, lo, hi = q[..., :6], p.lower[:6], p.upper[:6]
-    inside = np.minimum(x - lo, hi - x)
-    outside = -np.minimum(x - hi, lo + 2.0 * math.pi - x)
-    circular = np.array([True, False, True, True, True, True])
-    return np.where((x <= hi) | ~circular, inside, outside)
 
 
 def evaluate(p: PandaParams, R7, P7, t) -> tuple[np.ndarray, np.ndarray]:
@@ -181,6 +181,14 @@ def _pole_rd(p: PandaParams, R7, P7, x: float, b: int) -> tuple[np.ndarray, np.n
     return r[0], (r[1] - r[2]) / (2.0 * _POLE_STEP)
 
 
+def _segment_gap(u: np.ndarray, v: np.ndarray) -> float:
+    """Return the distance from 0 to the segment [u, v] of the plane."""
+    d = v - u
+    dd = float(d @ d)
+    s = min(max(-float(u @ d) / dd, 0.0), 1.0) if dd > 0.0 else 0.0
+    return math.hypot(*(u + s * d))
+
+
 def shoulder_events(p: PandaParams, R7, P7, t: np.ndarray, q: np.ndarray, M: np.ndarray) -> np.ndarray:
     """Return the q7 values the shoulder events add to the grid t (m,) (module docstring).
 
@@ -192,34 +200,86 @@ def shoulder_events(p: PandaParams, R7, P7, t: np.ndarray, q: np.ndarray, M: np.
     for c in range(4):
         b0, b1 = 2 * c, 2 * c + 1
         live = (M[:, b0] >= -SKIP) | (M[:, b1] >= -SKIP)
-        a2 = np.where(live, np.abs(np.where(M[:, b0] >= -SKIP, q[:, b0, 1], q[:, b1, 1])), np.inf)
+        row = np.where((M[:, b0] >= -SKIP)[:, None], q[:, b0], q[:, b1])
+        a2 = np.where(live, np.abs(row[:, 1]), np.inf)
+        r = np.sin(row[:, 1])[:, None] * np.stack(
+            [np.cos(row[:, 0]), np.sin(row[:, 0])], axis=1
+        )  # either flip
         for i in np.flatnonzero(a2 < _NEAR_POLE):
             if (i > 0 and a2[i - 1] < a2[i]) or (i + 1 < m and a2[i + 1] < a2[i]):
                 continue
+            # r's chords to the neighbours pass no nearer to 0 than 2 _POLE_FAR: no event here
+            gap = min([a2[i]] + [_segment_gap(r[i], r[j]) for j in (i - 1, i + 1) if 0 <= j < m and live[j]])
+            if not gap < 2.0 * _POLE_FAR:
+                continue
             lo, hi = t[max(i - 1, 0)], t[min(i + 1, m - 1)]
-            x = float(t[i])
-            for _ in range(_POLE_ITERS):
-                r0, d = _pole_rd(p, R7, P7, x, b0)
-                dd = float(d @ d)
-                if math.hypot(*r0) < CONTINUUM or not dd > 0.0:
-                    break
-                x_new = min(max(x - float(r0 @ d) / dd, lo), hi)
-                done = abs(x_new - x) <= 1e-15
-                x = x_new
-                if done:
-                    break
-            r0, d = _pole_rd(p, R7, P7, x, b0)
-            eps, k = math.hypot(*r0), math.hypot(*d)
+            x, eps, k = _closest_approach(
+                lambda x, b=b0: _pole_rd(p, R7, P7, x, b), float(t[i]), lo, hi, CONTINUUM
+            )
             if eps >= _POLE_FAR or not k > 0.0:
                 continue
-            out.append(x)
-            w = eps / k
-            if w >= _POLE_MIN:
-                for j in range(1, 8):
-                    for sg in (-1.0, 1.0):
-                        y = x + sg * w * math.tan(j * math.pi / 16.0)
-                        if lo < y < hi:
-                            out.append(y)
+            out += _tan_spaced(x, eps, k, lo, hi)
+    return np.array(out)
+
+
+def _closest_approach(f, x: float, lo: float, hi: float, tiny: float) -> tuple[float, float, float]:
+    """Return (x*, ε, k): Gauss–Newton on the 2-vector f(x) = (v, dv/dx) for its closest approach to 0.
+
+    From x within [lo, hi]; stops when |v| < ``tiny``; ε = |v(x*)|, k = |dv/dx(x*)|.
+    """
+    for _ in range(_POLE_ITERS):
+        v, d = f(x)
+        dd = float(d @ d)
+        if math.hypot(*v) < tiny or not dd > 0.0:
+            break
+        x_new = min(max(x - float(v @ d) / dd, lo), hi)
+        done = abs(x_new - x) <= 1e-15
+        x = x_new
+        if done:
+            break
+    v, d = f(x)
+    return x, math.hypot(*v), math.hypot(*d)
+
+
+def _tan_spaced(x: float, eps: float, k: float, lo: float, hi: float) -> list[float]:
+    """Return x and x + (ε/k) tan(jπ/16), j = ±1…±7, within (lo, hi) (only x when ε/k < _POLE_MIN)."""
+    out = [x]
+    w = eps / k
+    if w >= _POLE_MIN:
+        for j in range(1, 8):
+            for sg in (-1.0, 1.0):
+                y = x + sg * w * math.tan(j * math.pi / 16.0)
+                if lo < y < hi:
+                    out.append(y)
+    return out
+
+
+def elbow_events(p: PandaParams, R7, P7, t: np.ndarray) -> np.ndarray:
+    """Return the q7 values the elbow events add to the grid t (m,) (module docstring).
+
+    Only for an arm whose q4 can reach the elbow's continuum (``p.elbow_singular``).
+    """
+    if not p.elbow_singular:
+        return np.empty(0)
+    out: list[float] = []
+    m = t.size
+    for ie in range(2):
+        live, g = elbow_g(p, R7, P7, t, ie)
+        a = np.where(live, np.hypot(g[:, 0], g[:, 1]), np.inf)
+
+        def f(x, ie=ie):
+            xs = np.array([x, x + _POLE_STEP, x - _POLE_STEP])
+            gv = elbow_g(p, R7, P7, xs, ie)[1]
+            return gv[0], (gv[1] - gv[2]) / (2.0 * _POLE_STEP)
+
+        for i in np.flatnonzero(a < _NEAR_ELBOW):
+            if (i > 0 and a[i - 1] < a[i]) or (i + 1 < m and a[i + 1] < a[i]):
+                continue
+            lo, hi = t[max(i - 1, 0)], t[min(i + 1, m - 1)]
+            x, eps, k = _closest_approach(f, float(t[i]), lo, hi, ELBOW_CONTINUUM)
+            if not elbow_g(p, R7, P7, np.array([x]), ie)[0][0] or eps >= _POLE_FAR or not k > 0.0:
+                continue
+            out += _tan_spaced(x, eps, k, lo, hi)
     return np.array(out)
 
 
@@ -369,7 +429,7 @@ def scan(p: PandaParams, R7: np.ndarray, P7: np.ndarray, *, window=None, n_grid:
     t = _grid(p, R7, P7, a, b, n_grid) if b > a else np.array([a])
     q, M = evaluate(p, R7, P7, t)
     t, q, M = _subdivide(p, R7, P7, t, q, M)
-    pole = shoulder_events(p, R7, P7, t, q, M)
+    pole = np.concatenate([shoulder_events(p, R7, P7, t, q, M), elbow_events(p, R7, P7, t)])
     if pole.size:
         qe, Me = evaluate(p, R7, P7, pole)
         order = np.argsort(np.concatenate([t, pole]), kind="stable")

@@ -9,12 +9,19 @@ into the cache) and called through ctypes. Without it (no compiler, ``PLANNER_CO
 :func:`search_for` returns None and PandaIK runs the NumPy implementation, which computes
 the same intervals and solutions (the tests hold the two together).
 
-Three steps differ in how, not in what they find: the C refines an interval end by
+These steps differ in how, not in what they find: the C refines an interval end by
 Illinois regula falsi (the reference bisects; both stop on a bracket below 1e-13 rad around
 the same change of sign), runs Brent's method for the hidden-window and nearest searches
 (the reference takes golden sections), stopping a hidden-window search at the first point
-of the other feasibility, and skips a nearest search whose lower bound D_grid − 2·rise
-exceeds the best distance found so far.
+of the other feasibility or where M_b, at 8 times its steeper grid slope, cannot reach 0
+over the bracket left, and skips a nearest search whose lower bound D_grid − 2·rise
+exceeds the best distance found so far. For ``nearest`` the C also prunes the scan: with
+the smallest D of a feasible point so far as an upper bound of the answer's, a cell of a
+branch whose lower bound of D (q7 exact; each joint within 0.05 rad plus the cell's bend of
+its chord, the smoothness the scan itself assumes) exceeds it is not subdivided, searched
+for hidden windows, nor has its interval ends refined, and the grid is evaluated every
+other point first, a left-out point only where some branch's cell is not pruned; of the
+candidates it keeps the eight nearest, the first that passes the answer check wins.
 """
 
 from __future__ import annotations
@@ -78,12 +85,14 @@ def parameters(p: PandaParams, arm, tol: tuple[float, float, float]) -> np.ndarr
     K, R4, phi4 = cf.constants(p)
     values = [p.d3, p.a4, p.a5, p.d5, p.a7, K, R4, phi4, *p.lower, *p.upper]
     values += [cf.REACH_TOL, cf.LIMIT_TOL, cf._WRAP_EPS]
-    values += [ivl.SKIP, ivl._SMOOTH, ivl._SUBDIV, ivl._ROUNDS, ivl._END_TOL, _XTOL]
+    values += [cf.SKIP, ivl._SMOOTH, ivl._SUBDIV, ivl._ROUNDS, ivl._END_TOL, _XTOL]
     values += _rows34(p.base) + [p.tip_angle, p.tip_offset]
     for joint in arm.joints:
         values += _rows34(joint.placement)
     values += _rows34(arm.tip_placement) + list(tol) + [cf.SINGULAR_SPLIT, np.cos(phi4), np.sin(phi4)]
     values += [cf.CONTINUUM, ivl._NEAR_POLE, ivl._POLE_STEP, ivl._POLE_ITERS, ivl._POLE_FAR, ivl._POLE_MIN]
+    elbow = float(bool(p.elbow_singular))
+    values += [cf.ELBOW_CONTINUUM, elbow, cf._FREE_GRID, cf._FREE_ITERS, ivl._NEAR_ELBOW, cf.SNAP]
     return np.ascontiguousarray(values, dtype=float)
 
 

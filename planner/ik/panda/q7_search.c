@@ -45,7 +45,13 @@
 #define PRM_POLE_ITERS 150
 #define PRM_POLE_FAR 151
 #define PRM_POLE_MIN 152
-#define PRM_SIZE 153
+#define PRM_ECONT 153
+#define PRM_ELBOW 154
+#define PRM_FREE_GRID 155
+#define PRM_FREE_ITERS 156
+#define PRM_NEAR_ELBOW 157
+#define PRM_SNAP 158
+#define PRM_SIZE 159
 
 static const double TWO_PI = 6.283185307179586;
 static const double PI = 3.141592653589793;
@@ -125,6 +131,106 @@ static void centre_split(const double *prm, double total, double *q1, double *q3
     }
 }
 
+/* The elbow of branch pair ie at a q7 (steps 2–4 of closed_form.py): the frame, q4 and the
+ * quantities the arm plane needs; g = (w4x |h|, w4y Ŵ·z6), which vanishes on the elbow's
+ * continuum (joint 5's axis through the shoulder and z6 ⟂ Ŵ: every arm plane holds) */
+typedef struct {
+    double t, x6[3], z6[3], Wh[3], e1[3], e2[3], q4, c4, s4, px, pz, ipn, w4x, w4y, hn, wz, g[2];
+    int live; /* in reach and q4 within −skip of its limits */
+} Elbow;
+
+static void elbow_at(const double *prm, const Pose *P, double t, int ie, Elbow *E) {
+    const double d3 = prm[0], a4 = prm[1], a5 = prm[2], d5 = prm[3], a7 = prm[4], K = prm[5], R4 = prm[6];
+    const double rtol = prm[PRM_RTOL], skip = -prm[PRM_SKIP];
+    double c7 = cos(t), s7 = sin(t), W[3];
+    E->t = t;
+    for (int i = 0; i < 3; i++) {
+        E->x6[i] = c7 * P->x7[i] - s7 * P->y7[i];
+        W[i] = P->P7[i] - a7 * E->x6[i];
+        E->z6[i] = s7 * P->x7[i] + c7 * P->y7[i];
+    }
+    double r2 = dot(W, W), x = (r2 - K) / (2.0 * R4);
+    double xs = snap(x, prm[PRM_SNAP]), acx = acos(xs), sx = sqrt(1.0 - xs * xs);
+    E->q4 = wrap(prm[7] + (ie == 0 ? acx : -acx), prm[PRM_LO + 3], prm[PRM_WEPS]);
+    E->live = 1.0 - fabs(x) + rtol >= skip && jmargin(prm, 3, E->q4) >= skip;
+    double sxe = ie == 0 ? sx : -sx, cf = prm[PRM_CPHI4], sf = prm[PRM_SPHI4];
+    E->c4 = cf * xs - sf * sxe;
+    E->s4 = sf * xs + cf * sxe;
+    E->px = a4 + a5 * E->c4 - d5 * E->s4;
+    E->pz = d3 + a5 * E->s4 + d5 * E->c4;
+    E->ipn = 1.0 / sqrt(E->px * E->px + E->pz * E->pz);
+    E->w4x = E->px * E->c4 + E->pz * E->s4;
+    E->w4y = -E->px * E->s4 + E->pz * E->c4;
+    double iwn = 1.0 / sqrt(r2), h[3];
+    for (int i = 0; i < 3; i++) E->Wh[i] = W[i] * iwn;
+    cross(E->z6, E->Wh, h);
+    E->hn = sqrt(dot(h, h));
+    for (int i = 0; i < 3; i++) E->e1[i] = h[i] / E->hn;
+    cross(E->Wh, E->e1, E->e2);
+    E->wz = dot(E->Wh, E->z6);
+    E->g[0] = E->w4x * E->hn;
+    E->g[1] = E->w4y * E->wz;
+}
+
+/* steps 4–6 for the arm plane cos ψ e1 + sin ψ e2 of elbow E: the rows (2 × 7, wrapped) of
+ * the shoulder flips s = ±1 (closed_form._plane_rows) */
+static void plane_rows(const double *prm, const Pose *P, const Elbow *E, double psi, double *rows) {
+    const double *lo = prm + PRM_LO, weps = prm[PRM_WEPS];
+    double cp = cos(psi), sp = sin(psi), m[3], n_[3], col0[3], col2[3], x4[3], y4[3], z4[3];
+    for (int i = 0; i < 3; i++) m[i] = cp * E->e1[i] + sp * E->e2[i];
+    cross(E->Wh, m, n_);
+    for (int i = 0; i < 3; i++) {
+        col0[i] = (E->Wh[i] * E->px - n_[i] * E->pz) * E->ipn;
+        col2[i] = (E->Wh[i] * E->pz + n_[i] * E->px) * E->ipn;
+        x4[i] = col0[i] * E->c4 + col2[i] * E->s4;
+        y4[i] = -col0[i] * E->s4 + col2[i] * E->c4;
+        z4[i] = -m[i];
+    }
+    double sin2 = sqrt(col2[0] * col2[0] + col2[1] * col2[1]), a2 = atan2(sin2, col2[2]);
+    double q5 = wrap(atan2(dot(x4, E->z6), dot(z4, E->z6)), lo[4], weps);
+    double q6 = wrap(atan2(dot(y4, E->x6), -dot(y4, P->z7)), lo[5], weps);
+    double a1 = atan2(col2[1], col2[0]), sig = atan2(col0[1] - m[0], col0[0] + m[1]);
+    for (int is = 0; is < 2; is++) {
+        double *r = rows + 7 * is;
+        double q1 = is == 0 ? a1 : (a1 > 0.0 ? a1 - PI : a1 + PI), q3 = sig - q1;
+        if (sin2 < prm[PRM_CONT]) centre_split(prm, q1 + q3, &q1, &q3);
+        r[0] = wrap(q1, lo[0], weps);
+        r[1] = is == 0 ? a2 : -a2;
+        r[2] = wrap(q3, lo[2], weps);
+        r[3] = E->q4;
+        r[4] = q5;
+        r[5] = q6;
+        r[6] = E->t;
+    }
+}
+
+/* closed_form._free_plane for flip is: the ψ of the largest margin of q1, q2, q3, q5 (on
+ * free_grid values, then golden sections on the best one's two cells) */
+static double free_score(const double *prm, const Pose *P, const Elbow *E, double psi, int is) {
+    double rows[14];
+    plane_rows(prm, P, E, psi, rows);
+    const double *r = rows + 7 * is;
+    return dmin(dmin(jmargin(prm, 0, r[0]), jmargin(prm, 1, r[1])), dmin(jmargin(prm, 2, r[2]), jmargin(prm, 4, r[4])));
+}
+
+static const double GOLD = 0.6180339887498949; /* (√5 − 1)/2 */
+
+static double free_psi(const double *prm, const Pose *P, const Elbow *E, int is) {
+    int n = (int)prm[PRM_FREE_GRID], iters = (int)prm[PRM_FREE_ITERS], k = 0;
+    double step = TWO_PI / n, best = -INFINITY;
+    for (int i = 0; i < n; i++) {
+        double f = free_score(prm, P, E, -PI + step * i, is);
+        if (f > best) best = f, k = i;
+    }
+    double a = -PI + step * k - step, b = -PI + step * k + step;
+    for (int it = 0; it < iters; it++) {
+        double x1 = b - GOLD * (b - a), x2 = a + GOLD * (b - a);
+        if (free_score(prm, P, E, x1, is) >= free_score(prm, P, E, x2, is)) b = x2;
+        else a = x1;
+    }
+    return 0.5 * (a + b);
+}
+
 /* The eight branches at q7 = t (closed_form.branches) and their margins M_b
  * (intervals.margin): the terms reach, q4, ψ, q2, q6, q5, q1, q3 are taken in that order
  * and M_b is the smallest of those up to the first below −skip (an upper bound of the
@@ -151,7 +257,7 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
         for (int b = b0; b < b1; b++) M[b] = t_reach;
         return;
     }
-    double xs = snap(x, rtol), acx = acos(xs), sx = sqrt(1.0 - xs * xs);
+    double xs = snap(x, prm[PRM_SNAP]), acx = acos(xs), sx = sqrt(1.0 - xs * xs);
     double q4s[2], m_es[2];
     int stop_es[2], alive = 0;
     for (int ie = 0; ie < 2; ie++) { /* the elbows first: most often one of them stops at q4 */
@@ -186,6 +292,9 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
         double w4x = px * c4 + pz * s4, w4y = -px * s4 + pz * c4;
         double cpsi = -w4y * wz / (w4x * hn);
         double t_psi = (isfinite(cpsi) ? 1.0 - fabs(cpsi) : -INFINITY) + rtol;
+        /* on the elbow's continuum the arm plane is free: per flip the plane of the largest margin */
+        int free_plane = prm[PRM_ELBOW] > 0.0 && hypot(w4x * hn, w4y * wz) < prm[PRM_ECONT];
+        if (free_plane) t_psi = 1.0 + rtol;
         double m_p = m_e;
         int stop_p = stop_e;
         if (!stop_p) {
@@ -197,13 +306,20 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
                 if (only < 0 || b == only) M[b] = m_p;
             continue;
         }
-        double cps = isnan(cpsi) ? 0.0 : snap(cpsi, rtol);
+        double cps = isnan(cpsi) ? 0.0 : snap(cpsi, prm[PRM_SNAP]);
         double sps0 = sqrt(1.0 - cps * cps);
         for (int ip = 0; ip < 2; ip++) {
             if (only >= 0 && (only / 2) % 2 != ip) continue;
-            double sps = ip == 0 ? sps0 : -sps0;
+            double sps = ip == 0 ? sps0 : -sps0, cpp = cps;
+            if (free_plane) {
+                Elbow E;
+                elbow_at(prm, P, t, ie, &E);
+                double psi = free_psi(prm, P, &E, ip);
+                cpp = cos(psi);
+                sps = sin(psi);
+            }
             double m[3], n_[3], col0[3], col2[3], x4[3], y4[3], z4[3];
-            for (int i = 0; i < 3; i++) m[i] = cps * e1[i] + sps * e2[i];
+            for (int i = 0; i < 3; i++) m[i] = cpp * e1[i] + sps * e2[i];
             cross(Wh, m, n_);
             for (int i = 0; i < 3; i++) {
                 col0[i] = (Wh[i] * px - n_[i] * pz) * ipn;
@@ -380,8 +496,9 @@ static int vec_push(Vec *v, double x) {
     return 1;
 }
 
-/* intervals._grid: q7 ∈ [a, b] at a step ≤ range/n_grid, plus the reach events inside */
-static int build_grid(const double *prm, const Pose *P, double a, double b, int n_grid, Grid *g) {
+/* the sorted values of intervals._grid (q7 ∈ [a, b] at a step ≤ range/n_grid, plus the reach
+ * events inside) into g->t, unevaluated: their count, −1 out of memory */
+static int grid_values(const double *prm, const Pose *P, double a, double b, int n_grid, Grid *g) {
     double step = (prm[PRM_HI + 6] - prm[PRM_LO + 6]) / n_grid;
     int k = 1;
     if (b > a) {
@@ -397,7 +514,7 @@ static int build_grid(const double *prm, const Pose *P, double a, double b, int 
                 if (e > a && e < b) ev[ne++] = e;
             }
     int n = b > a ? k + 1 : 1;
-    if (!grid_reserve(g, n + ne + 64)) return 0;
+    if (!grid_reserve(g, n + ne + 64)) return -1;
     double *t = g->t;
     if (b > a) {
         double d = (b - a) / k;
@@ -412,13 +529,21 @@ static int build_grid(const double *prm, const Pose *P, double a, double b, int 
     int m = 0;
     for (int i = 0; i < n; i++)
         if (m == 0 || t[i] != t[m - 1]) t[m++] = t[i];
+    return m;
+}
+
+/* intervals._grid: q7 ∈ [a, b] at a step ≤ range/n_grid, plus the reach events inside */
+static int build_grid(const double *prm, const Pose *P, double a, double b, int n_grid, Grid *g) {
+    int m = grid_values(prm, P, a, b, n_grid, g);
+    if (m < 0) return 0;
     g->n = m;
     for (int i = 0; i < m; i++) {
         g->qi[i] = i;
-        point(prm, P, t[i], 0, -1, g->q + 56 * i, g->M + 8 * i);
+        point(prm, P, g->t[i], 0, -1, g->q + 56 * i, g->M + 8 * i);
     }
     return 1;
 }
+
 
 /* the turns d (cells × 48) of the joints q1…q6 of every branch over each cell [rad], in
  * (−π, π] (the angles are within one turn, so a difference is within (−2π, 2π)); only
@@ -461,11 +586,114 @@ static double bend(const Grid *g, const double *d, int c, int b, double skip) {
     return out;
 }
 
+/* ---------------------------------------------------------------- nearest's pruning */
+
+/* What nearest knows while the scan runs: q_ref, the weights, and the smallest D of a feasible
+ * point so far (an upper bound of the answer's). NULL for intervals (nothing is pruned). */
+typedef struct {
+    const double *qr, *wt;
+    double best;
+} Bound;
+
+/* the turn (in (−π, π]) of joint j of branch b over cell c */
+static inline double turn(const Grid *g, int c, int b, int j) {
+    double x = g->q[56 * g->qi[c + 1] + 7 * b + j] - g->q[56 * g->qi[c] + 7 * b + j];
+    return x > PI ? x - TWO_PI : x <= -PI ? x + TWO_PI : x;
+}
+
+/* A lower bound of D_b over cell c (points c, c + 1) under the scan's own smoothness
+ * assumption: q7 = t exactly; where branch b is computed at both ends, each joint within
+ * pad = smooth + (the cell's bend, as bend() reads it) of its chord (a cell whose joints bend
+ * more is subdivided, so its bend is in pad); a joint whose chord leaves its range's turn is
+ * not bounded. */
+static double cell_bound(const double *prm, const Grid *g, int c, int b, const Bound *B) {
+    const double *qr = B->qr, *wt = B->wt;
+    double skip = -prm[PRM_SKIP], t0 = g->t[c], t1 = g->t[c + 1];
+    double gap = qr[6] < t0 ? t0 - qr[6] : qr[6] > t1 ? qr[6] - t1 : 0.0, lb = wt[6] * gap * gap;
+    if (!(g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip)) return lb;
+    double hc = t1 - t0, bend = 0.0, d[6];
+    for (int j = 0; j < 6; j++) d[j] = turn(g, c, b, j);
+    int left = c > 0 && g->M[8 * (c - 1) + b] >= skip, right = c + 2 < g->n && g->M[8 * (c + 2) + b] >= skip;
+    if (!left && !right)
+        for (int j = 0; j < 6; j++) bend = dmax(bend, fabs(d[j]));
+    if (left && t0 > g->t[c - 1])
+        for (int j = 0; j < 6; j++) bend = dmax(bend, fabs(d[j] - turn(g, c - 1, b, j) * (hc / (t0 - g->t[c - 1]))));
+    if (right && g->t[c + 2] > t1)
+        for (int j = 0; j < 6; j++) bend = dmax(bend, fabs(d[j] - turn(g, c + 1, b, j) * (hc / (g->t[c + 2] - t1))));
+    double pad = prm[PRM_SMOOTH] + bend;
+    const double *x0 = g->q + 56 * g->qi[c] + 7 * b;
+    for (int j = 0; j < 6; j++) {
+        double a = x0[j], e = a + d[j], base = prm[PRM_LO + j] - prm[PRM_WEPS];
+        if (j != 1 && (e < base || e >= base + TWO_PI)) continue;
+        double lo = dmin(a, e) - pad, hi = dmax(a, e) + pad;
+        double gj = qr[j] < lo ? lo - qr[j] : qr[j] > hi ? qr[j] - hi : 0.0;
+        lb += wt[j] * gj * gj;
+    }
+    return lb;
+}
+
+/* cell c of branch b cannot hold a point nearer than the best so far */
+static int pruned(const double *prm, const Grid *g, int c, int b, const Bound *B) {
+    return B && c >= 0 && c + 1 < g->n && cell_bound(prm, g, c, b, B) > B->best * (1.0 + 1e-9) + 1e-12;
+}
+
+static void clip_row(const double *prm, double *x);
+static double dist2(const double *x, const double *qr, const double *wt);
+
+/* lower B->best to the D of every feasible grid point (clipped) */
+static void tighten(const double *prm, const Grid *g, Bound *B) {
+    if (!B) return;
+    for (int i = 0; i < g->n; i++)
+        for (int b = 0; b < 8; b++) {
+            if (!(g->M[8 * i + b] >= 0)) continue;
+            double x[7];
+            memcpy(x, g->q + 56 * g->qi[i] + 7 * b, sizeof(x));
+            clip_row(prm, x);
+            B->best = dmin(B->best, dist2(x, B->qr, B->wt));
+        }
+}
+
+/* build_grid for nearest: every other point first; a left-out point is then evaluated only
+ * where its neighbours' cell may hold a point nearer than the best so far for some branch
+ * (one computed at an end and not pruned; a branch stopped at both ends cannot) */
+static int build_grid_pruned(const double *prm, const Pose *P, double a, double b, int n_grid, Grid *g, Bound *B) {
+    double skip = -prm[PRM_SKIP];
+    int m = grid_values(prm, P, a, b, n_grid, g), kept = 0;
+    if (m < 0) return 0;
+    double *left = malloc((size_t)(m / 2 + 1) * sizeof(double));
+    if (!left) return 0;
+    int n_left = 0;
+    for (int i = 0; i < m; i++) {
+        if (i % 2 == 1 && i + 1 < m) {
+            left[n_left++] = g->t[i];
+            continue;
+        }
+        g->t[kept] = g->t[i];
+        g->qi[kept] = kept;
+        point(prm, P, g->t[kept], 0, -1, g->q + 56 * kept, g->M + 8 * kept);
+        kept++;
+    }
+    g->n = kept;
+    tighten(prm, g, B);
+    int n_need = 0;
+    for (int k = 0; k < n_left; k++) { /* left[k] lies in cell k of the kept points */
+        int need = 0;
+        for (int br = 0; br < 8 && !need; br++) {
+            int in0 = g->M[8 * k + br] >= skip, in1 = g->M[8 * (k + 1) + br] >= skip;
+            need = (in0 || in1) && !pruned(prm, g, k, br, B);
+        }
+        if (need) left[n_need++] = left[k];
+    }
+    int okay = grid_merge(prm, P, g, left, n_need);
+    free(left);
+    return okay;
+}
+
 /* intervals._subdivide: a cell is cut into min(⌈Δ/smooth⌉, subdiv) cells when Δ > smooth,
  * Δ the largest over the branches computed at both its ends (M_b ≥ −skip) of their bend,
  * and over the branches computed at one end of their change of M_b; `rounds` rounds, each
  * after the first on the cells within one cell of a point the last one added */
-static int subdivide(const double *prm, const Pose *P, Grid *g) {
+static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B) {
     double smooth = prm[PRM_SMOOTH], skip = -prm[PRM_SKIP];
     int subdiv = (int)prm[PRM_SUBDIV], rounds = (int)prm[PRM_ROUNDS];
     unsigned char *fresh = NULL; /* after a round, the points it added */
@@ -489,6 +717,7 @@ static int subdivide(const double *prm, const Pose *P, Grid *g) {
             double jump = 0.0;
             for (int b = 0; b < 8; b++) {
                 int in0 = M0[b] >= skip, in1 = M1[b] >= skip;
+                if ((in0 || in1) && pruned(prm, g, c, b, B)) continue; /* nearest: no nearer point here */
                 if (in0 && in1) jump = dmax(jump, bend(g, d, c, b, skip));
                 else if ((in0 || in1) && isfinite(M0[b]) && isfinite(M1[b])) jump = dmax(jump, fabs(M1[b] - M0[b]));
             }
@@ -514,6 +743,7 @@ static int subdivide(const double *prm, const Pose *P, Grid *g) {
             }
         }
         free(add.v);
+        if (okay && n_add) tighten(prm, g, B);
         if (!n_add) break;
     }
     free(fresh);
@@ -536,6 +766,7 @@ typedef struct {
     int br;
     double sign;
     const double *qr, *wt;
+    double lip; /* a Lipschitz bound of f (∞: none): it gives up when f(x) − lip·(b − a) > 0 */
 } Objective;
 
 typedef double (*ObjectiveFn)(const Objective *o, double x);
@@ -552,6 +783,7 @@ static double brent_min(ObjectiveFn f, const Objective *o, double a, double b, d
         return x;
     }
     for (int it = 0; it < maxit; it++) {
+        if (fx - o->lip * (b - a) > 0.0) break; /* f > 0 all over [a, b]: nothing to stop at */
         double xm = 0.5 * (a + b), tol1 = xtol, tol2 = 2.0 * tol1;
         if (fabs(x - xm) <= tol2 - 0.5 * (b - a)) break;
         int golden = 1;
@@ -607,8 +839,9 @@ static int margin_flips(const Objective *o, double fx) { return o->sign > 0 ? -f
 /* intervals._golden: the extremum of M_br on [a, b] (maximum for sign +1, minimum for −1),
  * searched until a point of the other feasibility appears (1, its q7 in *x; the reference,
  * a golden-section search to the extremum, then finds that feasibility too), else 0 */
-static int hidden_point(const double *prm, const Pose *P, double a, double b, int br, double sign, double *x) {
-    Objective o = {prm, P, br, sign, NULL, NULL};
+static int hidden_point(const double *prm, const Pose *P, double a, double b, int br, double sign, double lip,
+                        double *x) {
+    Objective o = {prm, P, br, sign, NULL, NULL, lip};
     double fmin;
     int stopped;
     *x = brent_min(neg_margin, &o, a, b, prm[PRM_XTOL], 100, margin_flips, &fmin, &stopped);
@@ -617,7 +850,9 @@ static int hidden_point(const double *prm, const Pose *P, double a, double b, in
 
 /* intervals._hidden: the extrema of M_b between grid points that change its sign (the
  * first and last points, with one neighbour, mirrored: their window is their one cell) */
-static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out) {
+#define HIDDEN_LIP 8.0
+
+static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out, const Bound *B) {
     int m = g->n;
     if (m < 2) return 1;
     for (int c = 0; c < m; c++) {
@@ -635,8 +870,10 @@ static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out) {
             if (mc < 0 && mc >= ml && mc >= mr) sign = 1.0;
             else if (mc >= 0 && mc <= ml && mc <= mr) sign = -1.0;
             else continue;
-            double x;
-            if (hidden_point(prm, P, ta, tb, b, sign, &x) && !vec_push(out, x)) return 0;
+            if (B && (c == 0 || pruned(prm, g, c - 1, b, B)) && (c == m - 1 || pruned(prm, g, c, b, B))) continue;
+            /* the search gives up where M_b, at HIDDEN_LIP × its steeper grid slope, cannot cross 0 */
+            double x, lip = HIDDEN_LIP * dmax(fabs(mc - ml) / hl, fabs(mc - mr) / hr);
+            if (hidden_point(prm, P, ta, tb, b, sign, lip, &x) && !vec_push(out, x)) return 0;
         }
     }
     return 1;
@@ -722,22 +959,38 @@ static void pole_rd(const double *prm, const Pose *P, double x, int b, double r[
 /* intervals.shoulder_events: from every grid minimum of |q2| below near_pole along a curve
  * (e, ψ) (a shoulder branch live there), Gauss–Newton on r for the closest approach q7* of z3
  * to z1; q7* and q7* + (ε/k) tan(jπ/16), j = ±1…±7, into out (ε = |r|, k = |dr/dq7| there) */
+/* the distance from 0 to the segment [u, v] of the plane */
+static double segment_gap(const double *u, const double *v) {
+    double d0 = v[0] - u[0], d1 = v[1] - u[1], dd = d0 * d0 + d1 * d1;
+    double s = dd > 0.0 ? clamp(-(u[0] * d0 + u[1] * d1) / dd, 0.0, 1.0) : 0.0;
+    return hypot(u[0] + s * d0, u[1] + s * d1);
+}
+
 static int shoulder_events(const double *prm, const Pose *P, const Grid *g, Vec *out) {
     double skip = -prm[PRM_SKIP], cont = prm[PRM_CONT];
     int m = g->n, iters = (int)prm[PRM_POLE_ITERS];
     for (int c = 0; c < 4; c++) {
         int b0 = 2 * c, b1 = 2 * c + 1;
         for (int i = 0; i < m; i++) {
-            double a2[3];
+            double a2[3], rv[3][2];
             for (int k = -1; k <= 1; k++) {
                 int j = i + k;
                 a2[k + 1] = INFINITY;
                 if (j < 0 || j >= m) continue;
                 const double *Mj = g->M + 8 * j, *qj = g->q + 56 * g->qi[j];
-                if (Mj[b0] >= skip) a2[k + 1] = fabs(qj[7 * b0 + 1]);
-                else if (Mj[b1] >= skip) a2[k + 1] = fabs(qj[7 * b1 + 1]);
+                int b = Mj[b0] >= skip ? b0 : Mj[b1] >= skip ? b1 : -1;
+                if (b < 0) continue;
+                a2[k + 1] = fabs(qj[7 * b + 1]);
+                double s2 = sin(qj[7 * b + 1]); /* r = sin q2 (cos q1, sin q1), either flip */
+                rv[k + 1][0] = s2 * cos(qj[7 * b]);
+                rv[k + 1][1] = s2 * sin(qj[7 * b]);
             }
             if (!(a2[1] < prm[PRM_NEAR_POLE]) || a2[0] < a2[1] || a2[2] < a2[1]) continue;
+            /* r's chords to the neighbours pass no nearer to 0 than 2 far: no event here */
+            double gap = a2[1];
+            for (int k = 0; k <= 2; k += 2)
+                if (isfinite(a2[k])) gap = dmin(gap, segment_gap(rv[1], rv[k]));
+            if (!(gap < 2.0 * prm[PRM_POLE_FAR])) continue;
             double lo = g->t[i > 0 ? i - 1 : 0], hi = g->t[i + 1 < m ? i + 1 : m - 1], x = g->t[i];
             double r[2], d[2];
             for (int it = 0; it < iters; it++) {
@@ -765,7 +1018,67 @@ static int shoulder_events(const double *prm, const Pose *P, const Grid *g, Vec 
     return 1;
 }
 
-static int run_scan(const double *prm, const Pose *P, double a, double b, int n_grid, Scan *sc) {
+/* g and its central difference at x (intervals._elbow_gd) */
+static int elbow_gd(const double *prm, const Pose *P, double x, int ie, double g[2], double d[2]) {
+    double h = prm[PRM_POLE_STEP];
+    Elbow E, Ep, Em;
+    elbow_at(prm, P, x, ie, &E);
+    elbow_at(prm, P, x + h, ie, &Ep);
+    elbow_at(prm, P, x - h, ie, &Em);
+    for (int i = 0; i < 2; i++) {
+        g[i] = E.g[i];
+        d[i] = (Ep.g[i] - Em.g[i]) / (2.0 * h);
+    }
+    return E.live;
+}
+
+/* intervals.elbow_events: for an arm whose q4 can reach the elbow's continuum (PRM_ELBOW),
+ * from every grid minimum of |g| below near_elbow along an elbow (live there), Gauss–Newton
+ * on g for its closest approach q7* to 0; q7* and q7* + (ε/k) tan(jπ/16), j = ±1…±7, into
+ * out (ε = |g|, k = |dg/dq7| there): across that window the arm plane turns by π */
+static int elbow_events(const double *prm, const Pose *P, const Grid *g, Vec *out) {
+    if (!(prm[PRM_ELBOW] > 0.0)) return 1;
+    int m = g->n, iters = (int)prm[PRM_POLE_ITERS];
+    double *a = malloc((size_t)(m > 0 ? m : 1) * sizeof(double));
+    if (!a) return 0;
+    int okay = 1;
+    for (int ie = 0; ie < 2 && okay; ie++) {
+        for (int i = 0; i < m; i++) {
+            Elbow E;
+            elbow_at(prm, P, g->t[i], ie, &E);
+            a[i] = E.live ? hypot(E.g[0], E.g[1]) : INFINITY;
+        }
+        for (int i = 0; i < m && okay; i++) {
+            if (!(a[i] < prm[PRM_NEAR_ELBOW]) || (i > 0 && a[i - 1] < a[i]) || (i + 1 < m && a[i + 1] < a[i])) continue;
+            double lo = g->t[i > 0 ? i - 1 : 0], hi = g->t[i + 1 < m ? i + 1 : m - 1], x = g->t[i];
+            double r[2], d[2];
+            for (int it = 0; it < iters; it++) {
+                elbow_gd(prm, P, x, ie, r, d);
+                double dd = d[0] * d[0] + d[1] * d[1];
+                if (hypot(r[0], r[1]) < prm[PRM_ECONT] || !(dd > 0.0)) break;
+                double xn = clamp(x - (r[0] * d[0] + r[1] * d[1]) / dd, lo, hi);
+                int done = fabs(xn - x) <= 1e-15;
+                x = xn;
+                if (done) break;
+            }
+            int live = elbow_gd(prm, P, x, ie, r, d);
+            double eps = hypot(r[0], r[1]), k = hypot(d[0], d[1]);
+            if (!live || !(eps < prm[PRM_POLE_FAR]) || !(k > 0.0)) continue;
+            okay = vec_push(out, x);
+            double w = eps / k;
+            if (w >= prm[PRM_POLE_MIN])
+                for (int j = 1; j < 8 && okay; j++)
+                    for (int sg = -1; sg <= 1 && okay; sg += 2) {
+                        double y = x + sg * w * tan(j * PI / 16.0);
+                        if (lo < y && y < hi) okay = vec_push(out, y);
+                    }
+        }
+    }
+    free(a);
+    return okay;
+}
+
+static int run_scan(const double *prm, const Pose *P, double a, double b, int n_grid, Scan *sc, Bound *B) {
     memset(sc, 0, sizeof(*sc));
     sc->g = WORK;
     sc->g.n = 0;
@@ -773,14 +1086,15 @@ static int run_scan(const double *prm, const Pose *P, double a, double b, int n_
     if (a > b) return 1;
     Vec extra = {0, 0, NULL};
     Vec pole = {0, 0, NULL};
-    int okay = build_grid(prm, P, a, b, n_grid, &sc->g) && subdivide(prm, P, &sc->g) &&
-               shoulder_events(prm, P, &sc->g, &pole);
+    int okay = B ? build_grid_pruned(prm, P, a, b, n_grid, &sc->g, B) : build_grid(prm, P, a, b, n_grid, &sc->g);
+    okay = okay && subdivide(prm, P, &sc->g, B) && shoulder_events(prm, P, &sc->g, &pole) &&
+           elbow_events(prm, P, &sc->g, &pole);
     if (okay && pole.n) {
         qsort(pole.v, pole.n, sizeof(double), cmp_double);
         okay = grid_merge(prm, P, &sc->g, pole.v, pole.n);
     }
     free(pole.v);
-    okay = okay && hidden(prm, P, &sc->g, &extra);
+    okay = okay && hidden(prm, P, &sc->g, &extra, B);
     if (okay && extra.n) {
         qsort(extra.v, extra.n, sizeof(double), cmp_double);
         okay = grid_merge(prm, P, &sc->g, extra.v, extra.n);
@@ -801,8 +1115,9 @@ static int run_scan(const double *prm, const Pose *P, double a, double b, int n_
             if (!(g->M[8 * i + b] >= 0) || (i > 0 && g->M[8 * (i - 1) + b] >= 0)) continue;
             int e = i;
             while (e + 1 < M && g->M[8 * (e + 1) + b] >= 0) e++;
-            iv[2 * n] = i > 0 ? bisect_end(prm, P, g->t[i], g->t[i - 1], b) : g->t[i];
-            iv[2 * n + 1] = e < M - 1 ? bisect_end(prm, P, g->t[e], g->t[e + 1], b) : g->t[e];
+            /* an end in a cell nearest has pruned stays on its feasible grid point */
+            iv[2 * n] = i > 0 && !pruned(prm, g, i - 1, b, B) ? bisect_end(prm, P, g->t[i], g->t[i - 1], b) : g->t[i];
+            iv[2 * n + 1] = e < M - 1 && !pruned(prm, g, e, b, B) ? bisect_end(prm, P, g->t[e], g->t[e + 1], b) : g->t[e];
             n++;
             i = e;
         }
@@ -915,6 +1230,10 @@ static int split_shoulder(const double *prm, double total, double r1, double r3,
     return found;
 }
 
+static void clip_row(const double *prm, double *x) {
+    for (int j = 0; j < 7; j++) x[j] = clamp(x[j], prm[PRM_LO + j], prm[PRM_HI + j]);
+}
+
 /* PandaIK._split for one clipped row: at |sin q2| < split re-split q1 + q3 nearest to
  * (qr[0], qr[2]) in the weights wt (to (0, 0) in the unit weights for NULL), kept when the
  * result passes check_one */
@@ -930,11 +1249,50 @@ static void split_row(const double *prm, const Pose *P, const double *T, double 
     if (check_one(prm, T, y, defect)) memcpy(x, y, sizeof(y));
 }
 
-static void clip_row(const double *prm, double *x) {
-    for (int j = 0; j < 7; j++) x[j] = clamp(x[j], prm[PRM_LO + j], prm[PRM_HI + j]);
-}
 
 /* ---------------------------------------------------------------- nearest */
+
+static double dist2(const double *x, const double *qr, const double *wt);
+
+/* PandaIK._free_nearest: on the elbow's continuum at q7 = t (branch br's elbow), the arm plane
+ * of flip br & 1 whose clipped row, within the limits, is nearest to qr (free_grid planes,
+ * then golden sections on the best one's two cells); 1 with x written when one passes
+ * check_one, else 0 */
+static double free_dist(const double *prm, const Pose *P, const Elbow *E, double psi, int is, const double *qr,
+                        const double *wt, double *x) {
+    double rows[14];
+    plane_rows(prm, P, E, psi, rows);
+    memcpy(x, rows + 7 * is, 7 * sizeof(double));
+    for (int j = 0; j < 6; j++)
+        if (!(jmargin(prm, j, x[j]) >= 0)) return INFINITY;
+    clip_row(prm, x);
+    return dist2(x, qr, wt);
+}
+
+static int free_nearest(const double *prm, const Pose *P, const double *T, double defect, double t, int br,
+                        const double *qr, const double *wt, double *x) {
+    Elbow E;
+    elbow_at(prm, P, t, br / 4, &E);
+    if (!(hypot(E.g[0], E.g[1]) < prm[PRM_ECONT])) return 0;
+    int n = (int)prm[PRM_FREE_GRID], iters = (int)prm[PRM_FREE_ITERS], k = -1, is = br & 1;
+    double step = TWO_PI / n, best = INFINITY, y[7];
+    for (int i = 0; i < n; i++) {
+        double f = free_dist(prm, P, &E, -PI + step * i, is, qr, wt, y);
+        if (f < best) best = f, k = i;
+    }
+    if (k < 0) return 0;
+    double a = -PI + step * k - step, b = -PI + step * k + step;
+    for (int it = 0; it < iters; it++) {
+        double x1 = b - GOLD * (b - a), x2 = a + GOLD * (b - a);
+        if (free_dist(prm, P, &E, x1, is, qr, wt, y) <= free_dist(prm, P, &E, x2, is, qr, wt, y)) b = x2;
+        else a = x1;
+    }
+    double f = free_dist(prm, P, &E, 0.5 * (a + b), is, qr, wt, y);
+    if (!(f <= best)) f = free_dist(prm, P, &E, -PI + step * k, is, qr, wt, y);
+    if (!isfinite(f) || !check_one(prm, T, y, defect)) return 0;
+    memcpy(x, y, sizeof(y));
+    return 1;
+}
 
 static double dist2(const double *x, const double *qr, const double *wt) {
     double v = 0.0;
@@ -962,7 +1320,7 @@ static double dist_objective(const Objective *o, double t) {
  * reference takes golden sections) */
 static double golden_dist(const double *prm, const Pose *P, double a, double b, int br, const double *qr,
                           const double *wt) {
-    Objective o = {prm, P, br, 1.0, qr, wt};
+    Objective o = {prm, P, br, 1.0, qr, wt, INFINITY};
     double fmin;
     int stopped;
     /* relative to the bracket in the narrow cells around a shoulder event */
@@ -985,13 +1343,29 @@ typedef struct {
     double q[7];
 } Cand;
 
-static void consider(Cand *best, double d, double t, int br, const double *q) {
-    if (d < best->d) {
-        best->d = d;
-        best->t = t;
-        best->br = br;
-        memcpy(best->q, q, 7 * sizeof(double));
+/* the NKEEP nearest candidates so far, sorted by D (the first that passes check_one is the
+ * answer: a candidate that fails it gives way to the next) */
+#define NKEEP 8
+typedef struct {
+    int n;
+    double d; /* the smallest D (∞ when none) */
+    Cand c[NKEEP];
+} Best;
+
+static void consider(Best *best, double d, double t, int br, const double *q) {
+    if (!(d < INFINITY)) return;
+    int k = best->n < NKEEP ? best->n : NKEEP - 1;
+    if (best->n == NKEEP && !(d < best->c[k].d)) return;
+    while (k > 0 && best->c[k - 1].d > d) {
+        best->c[k] = best->c[k - 1];
+        k--;
     }
+    best->c[k].d = d;
+    best->c[k].t = t;
+    best->c[k].br = br;
+    memcpy(best->c[k].q, q, 7 * sizeof(double));
+    if (best->n < NKEEP) best->n++;
+    best->d = best->c[0].d;
 }
 
 static int is_pose(const double *T, double tol);
@@ -1012,7 +1386,7 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
     flange(prm, T, &P);
     double defect = rotation_defect(T);
     double lo7 = prm[PRM_LO + 6], hi7 = prm[PRM_HI + 6];
-    Cand best = {INFINITY, 0.0, -1, {0}};
+    Best best = {0, INFINITY, {{0}}};
     double r7 = qr[6], t_ref = clamp(r7, lo7, hi7);
     double a = lo7, b = hi7;
     if (restricted) {
@@ -1032,14 +1406,15 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
             consider(&best, dist2(x, qr, wt), t_ref, br, x);
             have_ref = 1;
         }
-        if (have_ref && wt[6] > 0) {
-            double r = sqrt(best.d / wt[6]) * (1 + 1e-9) + 1e-12;
-            a = dmax(a, r7 - r);
-            b = dmin(b, r7 + r);
-        }
+    }
+    if (have_ref && wt[6] > 0) {
+        double r = sqrt(best.d / wt[6]) * (1 + 1e-9) + 1e-12;
+        a = dmax(a, r7 - r);
+        b = dmin(b, r7 + r);
     }
     Scan sc;
-    if (!run_scan(prm, &P, a, b, n_grid, &sc)) {
+    Bound bound = {qr, wt, best.d};
+    if (!run_scan(prm, &P, a, b, n_grid, &sc, &bound)) {
         scan_free(&sc);
         return -1;
     }
@@ -1074,6 +1449,8 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
                     split_row(prm, &P, T, defect, x, qr, wt);
                     consider(&best, dist2(x, qr, wt), g->t[i], br, x);
                 }
+                if (prm[PRM_ELBOW] > 0.0 && free_nearest(prm, &P, T, defect, g->t[i], br, qr, wt, x))
+                    consider(&best, dist2(x, qr, wt), g->t[i], br, x);
             }
             /* grid point i − 1 is a local minimum of D along the branch */
             int c = i - 1;
@@ -1117,16 +1494,24 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
             double d = dist_at(prm, &P, t, ss[i].br, qr, wt, x);
             if (isfinite(d)) consider(&best, d, t, ss[i].br, x);
         }
-        if (best.br < 0) {
+        if (best.n == 0) {
             status = 1;
         } else {
-            memcpy(q_out, best.q, sizeof(best.q));
-            clip_row(prm, q_out);
-            split_row(prm, &P, T, defect, q_out, qr, wt);
-            info[0] = best.br;
-            info[1] = best.t;
-            info[2] = dist2(q_out, qr, wt);
-            if (!check_one(prm, T, q_out, defect)) status = 3;
+            status = 3; /* unless a candidate passes check_one, nearest first */
+            for (int k = best.n - 1; k >= 0; k--) {
+                double x[7];
+                memcpy(x, best.c[k].q, sizeof(x));
+                clip_row(prm, x);
+                split_row(prm, &P, T, defect, x, qr, wt);
+                int ok = check_one(prm, T, x, defect);
+                if (ok || status == 3) {
+                    memcpy(q_out, x, sizeof(x));
+                    info[0] = best.c[k].br;
+                    info[1] = best.c[k].t;
+                    info[2] = dist2(x, qr, wt);
+                }
+                if (ok) status = 0;
+            }
         }
     }
     free(ss);
@@ -1162,7 +1547,7 @@ int panda_scan(const double *prm, const double *T, double a, double b, int n_gri
     Pose P;
     flange(prm, T, &P);
     Scan sc;
-    if (!run_scan(prm, &P, a, b, n_grid, &sc)) {
+    if (!run_scan(prm, &P, a, b, n_grid, &sc, NULL)) {
         scan_free(&sc);
         return -1;
     }

@@ -18,11 +18,17 @@ from planner._checks import MAX_MAGNITUDE, as_matrix, as_pose, as_vector, check_
 from planner.errors import InvalidInput, Unreachable
 from planner.ik.panda import native
 from planner.ik.panda.closed_form import (
+    _FREE_GRID,
+    _FREE_ITERS,
+    ELBOW_CONTINUUM,
     LIMIT_TOL,
     N_BRANCHES,
     SINGULAR_SPLIT,
     branches,
+    elbow_g,
     flange,
+    free_plane_rows,
+    joint_margins,
     shoulder_sum,
     split_shoulder,
 )
@@ -141,7 +147,8 @@ class PandaIK:
         A q7 outside its limits, or at which the pose is out of reach or only reachable
         outside the limits, gives k = 0 (use :meth:`intervals` to find feasible q7). At a
         singular shoulder (q2 = 0: a continuum q1 + q3 = const) the split nearest to
-        q1 = q3 = 0 is returned.
+        q1 = q3 = 0 is returned; on the elbow's continuum (joint 5's axis through the
+        shoulder, every arm plane holding) the plane of the largest margin to the limits.
         """
         c = self._c
         if c is not None and _plain(T, (4, 4)):
@@ -264,21 +271,30 @@ class PandaIK:
                 return q
             if status == 1:
                 raise Unreachable(self.why_unreachable(T))
-            if status == 3:
-                return self._verified(T, q, "nearest")  # raises SolverError with the details
+            if status == 3:  # no candidate passed the check: the NumPy search's, else SolverError
+                return self._checked_nearest(T, q_ref, None)
         T = as_pose(T, "T")
         q_ref = self.arm.check_q(q_ref, "q_ref")
         wts = None if weights is None else as_vector(weights, 7, "weights")
         if wts is not None and (np.any(wts < 0) or not np.any(wts > 0)):
             raise InvalidInput("weights must be ≥ 0 with at least one > 0")
         if margin != 0.0:
-            inner = self._shrunk(margin)
             try:
-                q, _, _, checked = inner._nearest(T, q_ref, wts)
-                return q if checked else self._verified(T, q, "nearest")
+                return self._shrunk(margin)._checked_nearest(T, q_ref, wts)
             except Unreachable:
                 pass  # no solution keeps the margin: the nearest within the full limits
+        return self._checked_nearest(T, q_ref, wts)
+
+    def _checked_nearest(self, T, q_ref, wts) -> np.ndarray:
+        """Return :meth:`_nearest`'s answer once it passes the answer check.
+
+        When the compiled search's candidates all fail the check, the NumPy search's (its
+        own candidates, nearest first) is returned if it passes; only when none does is
+        :class:`SolverError` raised.
+        """
         q, _, _, checked = self._nearest(T, q_ref, wts)
+        if not checked and self._c is not None:
+            q, _, _, checked = self.reference()._nearest(T, q_ref, wts)
         return q if checked else self._verified(T, q, "nearest")
 
     def _shrunk(self, margin) -> PandaIK:
@@ -304,8 +320,10 @@ class PandaIK:
         """Return (q, branch, q7, checked) minimizing D over the intervals.
 
         ``restrict`` = (lo, hi): q7 window only; Unreachable when it holds no feasible q7.
-        ``checked`` says q has passed the answer check (the compiled path checks it; the NumPy
-        path does not).
+        ``checked`` says q has passed the answer check: of the candidates (interval ends, grid
+        points, refined minima) the nearest that passes it is returned, so a candidate that
+        fails gives way to the next (compiled: of the eight nearest); when none passes, the
+        nearest, unchecked.
         """
         if self._c is not None:
             T, q_ref = np.ascontiguousarray(T, dtype=float), np.ascontiguousarray(q_ref, dtype=float)
@@ -359,6 +377,12 @@ class PandaIK:
             for k in fin[np.abs(np.sin(sc.q[fin, b, 1])) < SINGULAR_SPLIT]:
                 row = self._split(np.clip(sc.q[k, b], self.lower, self.upper)[None], q_ref, T, wts)[0]
                 cands.append((float(np.sum(wts * (row - q_ref) ** 2)), float(sc.theta[k]), b, row))
+            if self.params.elbow_singular:  # an elbow on its continuum: its arm plane nearest to q_ref
+                live, g = elbow_g(self.params, R7, P7, sc.theta[fin], b // 4)
+                for k in fin[np.hypot(g[:, 0], g[:, 1]) < ELBOW_CONTINUUM]:
+                    row = self._free_nearest(T, R7, P7, float(sc.theta[k]), b, q_ref, wts)
+                    if row is not None:
+                        cands.append((float(np.sum(wts * (row - q_ref) ** 2)), float(sc.theta[k]), b, row))
         # local minima of D along each branch inside an interval, searched over their two cells
         starts, ends, brs = [], [], []
         inf = np.full((1, N_BRANCHES), np.inf)
@@ -382,10 +406,46 @@ class PandaIK:
                     cands.append((float(np.sum(wts * (q[k] - q_ref) ** 2)), float(t[k]), int(brs[k]), q[k]))
         if not cands:
             raise Unreachable(self.why_unreachable(T))
-        best = min(cands, key=lambda c: c[0])
-        q = np.clip(np.array(best[3], dtype=float)[None], self.lower, self.upper)
-        q = self._split(q, q_ref, T, wts)[0]
-        return q, best[2], best[1], False
+        ordered = sorted(cands, key=lambda c: c[0])
+        for _, t, b, row in ordered:
+            q = self._split(np.clip(np.array(row, dtype=float)[None], self.lower, self.upper), q_ref, T, wts)
+            if self._passes(T[None], q[None])[0, 0]:
+                return q[0], b, t, True
+        _, t, b, row = ordered[0]
+        q = self._split(np.clip(np.array(row, dtype=float)[None], self.lower, self.upper), q_ref, T, wts)
+        return q[0], b, t, False
+
+    def _free_nearest(self, T, R7, P7, t: float, b: int, q_ref, wts) -> np.ndarray | None:
+        """Return the row of branch b's flip at q7 = t on the elbow's continuum nearest to q_ref.
+
+        Of the arm planes ψ (all hold there, :func:`.closed_form.free_plane_rows`) the one
+        whose clipped row is within the limits and minimizes D: ``_FREE_GRID`` planes, then
+        golden sections on the best one's two cells; None when none is within the limits
+        or the row fails the answer check.
+        """
+        n = _FREE_GRID
+        step = 2.0 * math.pi / n
+
+        def dist(psi: np.ndarray):
+            rows = free_plane_rows(self.params, R7, P7, t, b // 4, psi)[:, b % 2]
+            inside = (joint_margins(self.params, rows) + LIMIT_TOL >= 0).all(axis=1)
+            rows = np.clip(rows, self.lower, self.upper)
+            return np.where(inside, (wts * (rows - q_ref) ** 2).sum(axis=1), np.inf), rows
+
+        d, _ = dist(-math.pi + step * np.arange(n))
+        if not np.isfinite(d).any():
+            return None
+        k = int(np.argmin(d))
+        lo, hi = -math.pi + step * k - step, -math.pi + step * k + step
+        for _ in range(_FREE_ITERS):
+            x1, x2 = hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo)
+            f1, f2 = dist(np.array([x1, x2]))[0]
+            lo, hi = (lo, x2) if f1 <= f2 else (x1, hi)
+        f, rows = dist(np.array([0.5 * (lo + hi)]))
+        if not f[0] <= d[k]:
+            f, rows = dist(np.array([-math.pi + step * k]))
+        ok = np.isfinite(f[0]) and self._passes(T[None], rows[None])[0, 0]
+        return rows[0] if ok else None
 
     def _golden_min(self, R7, P7, a, b, br, q_ref, wts):
         """Golden-section minimization of D_br on [a, b] (vectorized over searches): (q7, q)."""

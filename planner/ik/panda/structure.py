@@ -57,6 +57,28 @@ class PandaParams:
     lower: np.ndarray
     upper: np.ndarray
 
+    @property
+    def elbow_singular(self) -> tuple[float, ...]:
+        """The q4 [rad] within q4's limits (± 1e-9) where joint 5's axis passes through the shoulder.
+
+        There S→W lies along z5: w4x = a4 cos q4 + a5 + d3 sin q4 = 0, i.e.
+        q4 = β ± acos(−a5 / ρ) with ρ cos β = a4, ρ sin β = d3 (the Panda: q4 = 0, outside
+        its limits [−3.0718, −0.0698]; inside pybullet's, whose upper limit is 0). At such a
+        q4 the arm plane can turn about S→W with q5 (the elbow's continuum of
+        :mod:`planner.ik.panda.closed_form`).
+        """
+        rho, beta = math.hypot(self.a4, self.d3), math.atan2(self.d3, self.a4)
+        c = -self.a5 / rho
+        if not -1.0 <= c <= 1.0:
+            return ()
+        lo, hi = float(self.lower[3]), float(self.upper[3])
+        out = []
+        for root in (beta + math.acos(c), beta - math.acos(c)):
+            x = lo + (root - lo + 1e-9) % (2.0 * math.pi) - 1e-9  # into [lo − 1e-9, lo − 1e-9 + 2π)
+            if x <= hi + 1e-9:
+                out.append(x)
+        return tuple(out)
+
     def as_array(self) -> np.ndarray:
         """(d3, a4, a5, d5, a7, φ, d_t) as a float array (7,)."""
         return np.array(
