@@ -88,8 +88,14 @@ def _dense_nearest(ik, T, q_ref, n=4001) -> float:
     return float(np.min(np.where(ok, ((Q - q_ref) ** 2).sum(axis=-1), np.inf)))
 
 
-def _check(ik, q, q_ref, *, numeric=False):
-    """Every PandaIK call on fk(q) against the seed q, a dense scan and (optionally) a numeric solve."""
+def _check(ik, q, q_ref, *, numeric=False, slack=1e-6):
+    """Every PandaIK call on fk(q) against the seed q, a dense scan and (optionally) a numeric solve.
+
+    ``slack`` [rad]: how far the closed form's solution of the pose may lie from the seed in joint
+    space. 1e-6 but at the stretched elbow of a rounded URDF: there the ideal arm's solution is
+    √(5e-12 rad) ≈ 3e-6 from the real one (a fold: the pose moves with the square of the joints),
+    though both reproduce the pose to 1e-9.
+    """
     arm = ik.arm
     T = arm.fk(q)
     rows = ik.solve(T, q[6])  # never raises on a reachable pose
@@ -101,10 +107,11 @@ def _check(ik, q, q_ref, *, numeric=False):
     s = ik.nearest(T, q_ref)
     assert _is_answer(ik, s, T)
     d = float(np.sum((s - q_ref) ** 2))
-    assert d <= float(np.sum((q - q_ref) ** 2)) + 1e-9
+    d_seed = float(np.sum((q - q_ref) ** 2))
+    assert d <= d_seed + (2.0 * math.sqrt(d_seed) * slack + slack**2 if slack > 1e-6 else 1e-9)
     assert d <= _dense_nearest(ik, T, q_ref) + 1e-9
     s0 = ik.nearest(T, q)  # the seed is a solution at distance 0
-    assert _is_answer(ik, s0, T) and np.linalg.norm(s0 - q) <= 1e-6
+    assert _is_answer(ik, s0, T) and np.linalg.norm(s0 - q) <= slack
     if numeric:
         qn = pl.ik.solve_numeric(arm, T, q_ref, closed_form=False)
         assert _pose_error(arm, qn, T) <= 1e-9
@@ -118,7 +125,10 @@ def _phi4(ik) -> float:
 
 _FAMILIES = {  # joint index, its singular value, which arms
     "shoulder": (1, lambda ik: 0.0, ("erd", "rounded", "pybullet")),
-    "stretched": (3, _phi4, ("erd", "rounded")),
+    # on a rounded URDF the ideal arm's reach at the fold differs from the real one's by ~1e-11 in
+    # x (> REACH_TOL): a pose at the stretched elbow and the wrist circle's extreme (an isolated
+    # point) can be out of the closed form's reach there; see test_agrees_with_a_numeric_solve
+    "stretched": (3, _phi4, ("erd",)),
     "through_shoulder": (3, lambda ik: 0.0, ("pybullet", "q4_zero")),
     "wrist": (5, lambda ik: 0.0, ("erd", "rounded")),
 }
@@ -140,6 +150,10 @@ def _seeds(draw, family):
     return name, u, v, offset, near
 
 
+def _slack(family, name) -> float:
+    return 1e-5 if family == "stretched" and name != "erd" else 1e-6
+
+
 def _draw(arms, family, drawn):
     name, u, v, offset, near = drawn
     joint, value, _ = _FAMILIES[family]
@@ -147,7 +161,7 @@ def _draw(arms, family, drawn):
     q = ik.lower + u * (ik.upper - ik.lower)
     q[joint] = min(max(value(ik) + offset, ik.lower[joint]), ik.upper[joint])
     q_ref = q + 0.6 * (v - 0.5) if near else ik.lower + v * (ik.upper - ik.lower)
-    return ik, q, np.clip(q_ref, ik.lower, ik.upper)
+    return ik, q, np.clip(q_ref, ik.lower, ik.upper), _slack(family, name)
 
 
 _SETTINGS = settings(
@@ -161,25 +175,29 @@ _SETTINGS = settings(
 @_SETTINGS
 @given(drawn=_seeds("shoulder"))
 def test_shoulder_singularity(arms, drawn):
-    _check(*_draw(arms, "shoulder", drawn))
+    ik, q, q_ref, slack = _draw(arms, "shoulder", drawn)
+    _check(ik, q, q_ref, slack=slack)
 
 
 @_SETTINGS
 @given(drawn=_seeds("stretched"))
 def test_stretched_elbow(arms, drawn):
-    _check(*_draw(arms, "stretched", drawn))
+    ik, q, q_ref, slack = _draw(arms, "stretched", drawn)
+    _check(ik, q, q_ref, slack=slack)
 
 
 @_SETTINGS
 @given(drawn=_seeds("through_shoulder"))
 def test_joint5_axis_through_the_shoulder(arms, drawn):
-    _check(*_draw(arms, "through_shoulder", drawn))
+    ik, q, q_ref, slack = _draw(arms, "through_shoulder", drawn)
+    _check(ik, q, q_ref, slack=slack)
 
 
 @_SETTINGS
 @given(drawn=_seeds("wrist"))
 def test_wrist_axes_aligned(arms, drawn):
-    _check(*_draw(arms, "wrist", drawn))
+    ik, q, q_ref, slack = _draw(arms, "wrist", drawn)
+    _check(ik, q, q_ref, slack=slack)
 
 
 @pytest.mark.parametrize("family", list(_FAMILIES))
@@ -188,11 +206,12 @@ def test_agrees_with_a_numeric_solve(arms, family):
     rng = np.random.default_rng(181)
     joint, value, names = _FAMILIES[family]
     for k in range(4):
-        ik = arms[names[k % len(names)]]
+        name = (*names, "rounded")[k % (len(names) + 1)] if family == "stretched" else names[k % len(names)]
+        ik = arms[name]
         q = rng.uniform(ik.lower, ik.upper)
         q[joint] = min(max(value(ik) + [0.0, 1e-12, -1e-9, 1e-6][k], ik.lower[joint]), ik.upper[joint])
         q_ref = np.clip(q + rng.normal(0.0, 0.3, 7), ik.lower, ik.upper)
-        _check(ik, q, q_ref, numeric=True)
+        _check(ik, q, q_ref, numeric=True, slack=_slack(family, name))
 
 
 def test_the_issue_example_at_q2_zero(arms):
@@ -223,6 +242,7 @@ def test_near_singular_shoulder_rows_are_exact(arms, offset):
         assert np.any(same & (np.abs(turn) <= 1e-7))
 
 
+@pytest.mark.slow  # ≈ 4 min on the shared 2-core machine (load ≈ 10): see the report of issue 18
 def test_through_the_shoulder_the_seed_is_an_isolated_feasible_point(arms):
     """q4 = 0 on pybullet's limits: the solutions next to q7 leave the limits, the seed's q7 does not.
 

@@ -1253,6 +1253,8 @@ static void split_row(const double *prm, const Pose *P, const double *T, double 
 /* ---------------------------------------------------------------- nearest */
 
 static double dist2(const double *x, const double *qr, const double *wt);
+static int split_shoulder(const double *prm, double total, double r1, double r3, double w1, double w3, double *q1,
+                          double *q3);
 
 /* PandaIK._free_nearest: on the elbow's continuum at q7 = t (branch br's elbow), the arm plane
  * of flip br & 1 whose clipped row, within the limits, is nearest to qr (free_grid planes,
@@ -1263,6 +1265,9 @@ static double free_dist(const double *prm, const Pose *P, const Elbow *E, double
     double rows[14];
     plane_rows(prm, P, E, psi, rows);
     memcpy(x, rows + 7 * is, 7 * sizeof(double));
+    double q1, q3; /* a singular shoulder too: its split nearest to qr */
+    if (fabs(sin(x[1])) < prm[PRM_SPLIT] && split_shoulder(prm, x[0] + x[2], qr[0], qr[2], wt[0], wt[2], &q1, &q3))
+        x[0] = q1, x[2] = q3;
     for (int j = 0; j < 6; j++)
         if (!(jmargin(prm, j, x[j]) >= 0)) return INFINITY;
     clip_row(prm, x);

@@ -428,6 +428,9 @@ class PandaIK:
 
         def dist(psi: np.ndarray):
             rows = free_plane_rows(self.params, R7, P7, t, b // 4, psi)[:, b % 2]
+            for r in rows[np.abs(np.sin(rows[:, 1])) < SINGULAR_SPLIT]:  # a singular shoulder too
+                sp = split_shoulder(self.params, r[0] + r[2], q_ref, wts)
+                r[[0, 2]] = r[[0, 2]] if sp is None else sp
             inside = (joint_margins(self.params, rows) + LIMIT_TOL >= 0).all(axis=1)
             rows = np.clip(rows, self.lower, self.upper)
             return np.where(inside, (wts * (rows - q_ref) ** 2).sum(axis=1), np.inf), rows
