@@ -11,6 +11,7 @@ record                  producer                                      ``status``
 :class:`ReachInfo`      :meth:`planner.control.MultiReferential.reach` "converged" / "max_steps"
 :class:`OptimumInfo`    :func:`planner.trajopt.min_jerk`               the solver's ("solved", …)
 :class:`RetimeInfo`     :func:`planner.timing.retime`                  "solved"
+:class:`PlanInfo`       :func:`planner.plan`                           "optimized" / "fallback"
 ======================  ============================================  ==========================
 
 The records live in one module, not beside their producers, so that
@@ -31,7 +32,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["GapResult", "OptimumInfo", "ReachInfo", "Result", "RetimeInfo", "result_from_info"]
+__all__ = ["GapResult", "OptimumInfo", "PlanInfo", "ReachInfo", "Result", "RetimeInfo", "result_from_info"]
 
 #: The dict view's key naming the record's class.
 TYPE_KEY = "result_type"
@@ -200,7 +201,70 @@ class RetimeInfo(Result):
     solve_time: float = _timing()
 
 
-_TYPES = {cls.__name__: cls for cls in (ReachInfo, OptimumInfo, RetimeInfo)}
+@dataclass(frozen=True, kw_only=True)
+class PlanInfo(Result):
+    """A :func:`planner.plan` trajectory: how it was found, and the certificate it carries.
+
+    ``status`` "optimized" (the clearance-constrained minimum-jerk optimum, certified) or
+    "fallback" (the optimizer did not give a certified answer: the seed polyline, stopping at
+    its vertices, timed and certified; ``fallback_reason`` says why); ``iterations`` the
+    sequential QP's iterations (all rounds), ``solver`` "sqp-daqp".
+
+    ``certificate`` is the :class:`planner.collision.Certificate` of the returned motion as JSON
+    data: ``ok`` (always True: an uncertified motion is never returned), ``min_clearance`` [m]
+    (a proven lower bound on the exact clearance over the whole motion), ``margin`` [m],
+    ``tol`` [m], ``evaluations``, ``windows`` (their count), ``pair`` (the exact pair of the
+    minimum, ``pair_names`` its names). ``min_clearance`` repeats it.
+
+    ``margin`` [m] the exact clearance required; ``clearance`` [m] the proxy clearance above the
+    margin asked of the optimizer at its samples. ``duration`` [s]; ``knots`` of the cubic;
+    ``cost`` its joint squared jerk ∫ ‖q⃛‖² dt [rad²/s⁵] (the same cost as
+    :func:`planner.trajopt.min_jerk`'s ``joint_jerk``) and ``seed_cost`` that of the polyline
+    motion timed by the same rule; ``velocity_ratio``, ``acceleration_ratio``, ``jerk_ratio``
+    the exact peak ratios (None for a limit not given), ``limit_margin`` [rad] the smallest
+    distance to a joint limit at any time.
+
+    The goal: ``goal_source`` ("configuration", "closed-form" or "numeric" IK),
+    ``goal_candidates`` (IK solutions before the collision filter), ``goal`` the configuration
+    reached [rad]. The seed: ``seed_iterations`` (RRT-Connect; 0 for a direct segment),
+    ``seed_nodes``, ``seed_vertices`` (after shortcutting), ``seed_lazy``, ``seed_evaluations``
+    (clearance-bound evaluations of the segment proofs). ``cuts``: the cutting-plane rounds
+    (re-solves with rows added where a certificate failed); ``rng_seed`` the seed given.
+    Timings [s]: ``goal_time``, ``seed_time``, ``optimize_time``, ``certify_time``,
+    ``planning_time`` (all of it, the model's construction included).
+    """
+
+    fallback_reason: str | None
+    margin: float
+    clearance: float
+    duration: float
+    knots: int
+    cost: float
+    seed_cost: float
+    velocity_ratio: float | None
+    acceleration_ratio: float | None
+    jerk_ratio: float | None
+    limit_margin: float
+    min_clearance: float
+    certificate: dict
+    goal_source: str
+    goal_candidates: int
+    goal: list
+    seed_iterations: int
+    seed_nodes: int
+    seed_vertices: int
+    seed_lazy: bool
+    seed_evaluations: int
+    cuts: int
+    rng_seed: int
+    goal_time: float = _timing()
+    seed_time: float = _timing()
+    optimize_time: float = _timing()
+    certify_time: float = _timing()
+    planning_time: float = _timing()
+
+
+_TYPES = {cls.__name__: cls for cls in (ReachInfo, OptimumInfo, RetimeInfo, PlanInfo)}
 
 
 def result_from_info(info: Mapping) -> Result | None:

@@ -1,0 +1,12 @@
+"""Collision-free minimum-jerk planning: ``plan`` and its stages, one module each.
+
+:mod:`~planner.planning.goals` (goal configurations), :mod:`~planner.planning.segments` (proven
+segments), :mod:`~planner.planning.seed` (RRT-Connect and shortcuts),
+:mod:`~planner.planning.polyline` (a polyline as a motion), :mod:`~planner.planning.optimize`
+(the clearance-constrained minimum jerk), :mod:`~planner.planning.timing` (the duration) and
+:mod:`~planner.planning.pipeline` (``plan``, which runs them and certifies the result).
+"""
+
+from planner.planning.pipeline import plan
+
+__all__ = ["plan"]

@@ -1,0 +1,422 @@
+"""``plan``: seed → optimize → time → certify, for a start and a goal among obstacles.
+
+1. **goal** (:mod:`planner.planning.goals`): the goal configuration, or the free IK solutions
+   of a hand pose, nearest to the start first;
+2. **seed** (:mod:`planner.planning.seed`): a proven-free polyline from the start to one of them
+   (RRT-Connect on proven segments, shortcut);
+3. **optimize** (:mod:`planner.planning.optimize`): from the polyline's stop-at-every-vertex
+   motion (:mod:`planner.planning.polyline`), the minimum joint squared jerk on uniform knots
+   with proxy clearance rows at the knots and between them (a sequential QP);
+4. **time** (:mod:`planner.planning.timing`): the shortest duration within the velocity,
+   acceleration and jerk limits, exactly;
+5. **certify** (:meth:`planner.collision.CollisionModel.certify`): a proven bound on the exact
+   clearance over the whole motion. Where it fails at t*, rows are added at t* (and about it,
+   with the required clearance raised) and the optimizer runs again from where it was, at most
+   ``cuts`` times. If it still fails, or the optimizer does, the seed's own motion — on the
+   proven polyline — is timed and certified instead (``PlanInfo.status`` "fallback"). A motion
+   whose certificate fails is never returned.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from planner._checks import (
+    MAX_DURATION,
+    MAX_JERK,
+    MAX_LENGTH,
+    MAX_MAGNITUDE,
+    MIN_DURATION,
+    as_pose,
+    as_rates,
+    check_count,
+    check_instance,
+    check_number,
+    check_positive,
+)
+from planner.errors import InvalidInput, NotConverged, PlannerError
+from planner.planning.goals import check_endpoint, goal_configurations
+from planner.planning.optimize import ClearanceQP
+from planner.planning.polyline import allocate, polyline_states
+from planner.planning.seed import seed_path
+from planner.planning.segments import Segments
+from planner.planning.timing import shortest_duration
+from planner.results import PlanInfo
+from planner.robots.arm import Arm
+from planner.trajectory import Trajectory
+from planner.trajopt.transcription import Layout, Solution, checked_limits
+
+__all__ = ["plan"]
+
+#: Intervals of the optimizer's cubic per polyline edge, and their bounds.
+_INTERVALS_PER_EDGE = 10
+_MIN_INTERVALS = 24
+_MAX_INTERVALS = 64
+
+
+def _rates(value, arm: Arm, name: str, *, cap: float = 1e4):
+    """None, or per-joint limits (n,); ``"arm"`` for v_max takes the arm's (None when it has none)."""
+    if isinstance(value, str) and value == "arm":
+        return None if arm.v_max is None else as_rates(arm.v_max, arm.n, f"{name} (the arm's)")
+    return None if value is None else as_rates(value, arm.n, name, max=cap)
+
+
+def _goal(arm: Arm, goal) -> np.ndarray:
+    """Return the goal checked: a configuration (n,) or a hand pose (4, 4)."""
+    shape = np.shape(goal)
+    if shape == (4, 4):
+        return as_pose(goal, "goal (a hand pose)", bound=MAX_MAGNITUDE)
+    if shape == (arm.n,):
+        return arm.check_q(goal, "goal")
+    raise InvalidInput(
+        f"goal: expected a configuration ({arm.n},) [rad] or a hand pose (4, 4), got shape {shape}"
+    )
+
+
+def _model(arm: Arm, scene, margin: float):
+    """Return the CollisionModel of ``scene`` (a Scene or None), or ``scene`` when it is one."""
+    from planner.collision.model import CollisionModel
+
+    if isinstance(scene, CollisionModel):
+        if scene.arm is not arm:
+            raise InvalidInput("scene: a CollisionModel given as the scene must be of the same arm")
+        if scene.margin != margin:
+            raise InvalidInput(
+                f"margin: the CollisionModel given as the scene has margin {scene.margin:g} m, "
+                f"not {margin:g} m"
+            )
+        return scene
+    return CollisionModel(arm, scene, margin=margin)
+
+
+class _Attempt:
+    """A timed, limit-checked, certified candidate motion (or why it is not one)."""
+
+    def __init__(self, sol: Solution, certificate, certify_time: float):
+        self.sol, self.certificate, self.certify_time = sol, certificate, certify_time
+
+
+def _solution(layout: Layout, states, rates: dict, arm: Arm, q0, q_goal) -> Solution:
+    """Return the Solution of normalized states at the shortest duration (NotConverged off limits)."""
+    x = layout.stack(*states)
+    T = shortest_duration(layout, x, min_duration=MIN_DURATION, **rates)
+    if T > MAX_DURATION:
+        raise NotConverged(f"the motion needs {T:.4g} s, beyond {MAX_DURATION:g} s", status="too_long")
+    sol = Solution.from_normalized(layout, x, T)
+    excess = sol.limit_excess(*checked_limits(arm, q0, q_goal))
+    ratios = sol.rate_ratios(rates["v_max"], rates["a_max"], rates["j_max"])
+    over = {k: r for k, r in ratios.items() if r is not None and r > 1.0}
+    if excess > 0 or over:
+        raise NotConverged(
+            f"the timed motion leaves its limits (position excess {excess:.3g} rad, ratios {over})",
+            status="limits_violated",
+        )
+    return sol
+
+
+def _trajectory(arm: Arm, sol: Solution, info: PlanInfo) -> Trajectory:
+    jerk = np.vstack([sol.jerk, sol.jerk[-1:]])
+    return Trajectory(
+        sol.times, sol.q, qd=sol.qd, qdd=sol.qdd, arm=arm, info=info, extras={"jerk": jerk}, cubic=sol
+    )
+
+
+def _certified(model, arm: Arm, sol: Solution, tol: float) -> tuple[Any, float]:
+    """Return the Certificate of the motion of ``sol`` and the seconds it took."""
+    start = time.perf_counter()
+    traj = Trajectory(sol.times, sol.q, qd=sol.qd, qdd=sol.qdd, cubic=sol)
+    cert = model.certify(traj, tol=tol)
+    return cert, time.perf_counter() - start
+
+
+def _states(U: np.ndarray, q0: np.ndarray, q_goal: np.ndarray, K: int):
+    """Return the knot states (Q, Q', Q'', U) of jerks U from q0 (the end set to q_goal, at rest)."""
+    from planner.trajopt.qp import propagation
+
+    Gq, Gv, Ga = propagation(K)
+    Q, dQ, ddQ = q0 + Gq @ U, Gv @ U, Ga @ U
+    Q[-1], dQ[-1], ddQ[-1] = q_goal, 0.0, 0.0
+    dQ[0], ddQ[0] = 0.0, 0.0
+    return Q, dQ, ddQ, U
+
+
+def plan(
+    arm,
+    scene,
+    start,
+    goal,
+    *,
+    margin: float = 0.0,
+    clearance: float = 0.005,
+    seed: int = 0,
+    time_limit: float = 60.0,
+    v_max="arm",
+    a_max=None,
+    j_max=None,
+    max_iterations: int = 20_000,
+    step: float = 1.0,
+    shortcuts: int = 50,
+    cuts: int = 3,
+    optimize: bool = True,
+    tol: float = 1e-3,
+) -> Trajectory:
+    """Plan a certified, collision-free, minimum-jerk, rest-to-rest motion from start to goal.
+
+    The pipeline of :mod:`planner.planning.pipeline`: goal configurations, a proven-free seed
+    polyline (RRT-Connect), the minimum joint squared jerk ∫ ‖q⃛‖² dt with proxy clearance
+    rows (a sequential QP, the cost of :func:`planner.trajopt.min_jerk` with
+    ``cost="joint"``), the shortest duration within the limits, and the certificate of the
+    exact model over the whole motion.
+
+    Parameters
+    ----------
+    arm : planner.robots.Arm
+        An arm with collision geometry (``planner.robots.from_urdf(..., srdf=..., spheres=...)``).
+    scene : planner.collision.Scene, planner.collision.CollisionModel or None
+        The obstacles in the arm's base frame (None: the arm alone, self-collision only). A
+        CollisionModel of the same arm and margin is used as it is (reuse it across plans).
+    start : array (n,)
+        [rad] The start configuration, within the limits and free.
+    goal : array (n,) or (4, 4)
+        A goal configuration [rad], or a hand pose (base frame, [m]): its goal configurations
+        come from the closed-form IK's feasible intervals where the arm has one (else numeric
+        IK), the free ones nearest to the start first.
+    margin : float
+        [m] The exact clearance required at every time, 0 ≤ margin ≤ 100.
+    clearance : float
+        [m] Extra proxy clearance the optimizer asks at its samples (so that the certificate,
+        which covers the time between them, holds), 0 ≤ clearance ≤ 100.
+    seed : int
+        Seed of every random draw (the IK starts, RRT-Connect, the shortcuts): the same seed
+        gives the same trajectory.
+    time_limit : float
+        [s] A last stop for the seed search (NotConverged when it is reached). The answer does
+        not depend on it otherwise: the search runs on an iteration budget.
+    v_max : "arm", None or array (n,)
+        [rad/s] Velocity limits (default the URDF's).
+    a_max, j_max : None or array (n,)
+        [rad/s², rad/s³] Acceleration and jerk limits, where given.
+    max_iterations : int
+        RRT-Connect's iteration budget.
+    step : float
+        [rad] RRT-Connect's extension length.
+    shortcuts : int
+        Random shortcut attempts on the seed polyline.
+    cuts : int
+        Most cutting-plane rounds (re-solves after a failed certificate), 0 … 20.
+    optimize : bool
+        False skips the optimizer: the certified seed motion is returned (status "fallback").
+    tol : float
+        [m] Accuracy of the certificate's ``min_clearance``.
+
+    Returns
+    -------
+    Trajectory
+        Sampled at its knots, its exact piecewise cubic kept (``at(t)`` evaluates it at any
+        time), at rest at both ends; ``result`` a :class:`~planner.results.PlanInfo` with the
+        certificate. Within the position limits and v_max, a_max, j_max at every time (exact
+        ranges of the cubic), certified collision-free on the exact model with the margin.
+
+    Raises
+    ------
+    InvalidInput
+        Bad arguments: shapes, ranges, an arm without geometry.
+    InfeasibleProblem
+        The start or the goal configuration is outside the limits or in collision; no rate
+        limit given (nothing sets the duration).
+    Unreachable
+        A goal pose with no IK solution within the limits, or none of them free.
+    NotConverged
+        The seed search ran out of iterations or time, or neither the optimized motion nor the
+        seed's could be certified; the message says what was tried.
+    """
+    clock = time.perf_counter()
+    check_instance(arm, "arm", Arm, "a planner.robots.Arm")
+    q0 = arm.check_q(start, "start")
+    target = _goal(arm, goal)
+    margin = check_number(margin, "margin [m]", min=0.0, max=MAX_LENGTH)
+    clearance = check_number(clearance, "clearance [m]", min=0.0, max=MAX_LENGTH)
+    seed = check_count(seed, "seed", min=0, cap=2**63 - 1)
+    time_limit = check_positive(time_limit, "time_limit [s]", max=MAX_DURATION)
+    rates = {
+        "v_max": _rates(v_max, arm, "v_max [rad/s]"),
+        "a_max": _rates(a_max, arm, "a_max [rad/s²]"),
+        "j_max": _rates(j_max, arm, "j_max [rad/s³]", cap=MAX_JERK),
+    }
+    max_iterations = check_count(max_iterations, "max_iterations", min=1, cap=10_000_000)
+    step = check_positive(step, "step [rad]", max=MAX_MAGNITUDE)
+    shortcuts = check_count(shortcuts, "shortcuts", min=0, cap=100_000)
+    cuts = check_count(cuts, "cuts", min=0, cap=20)
+    tol = check_positive(tol, "tol [m]", min=1e-9, max=MAX_LENGTH)
+    if not isinstance(optimize, bool):
+        raise InvalidInput(f"optimize: expected True or False, got {optimize!r}")
+    if all(r is None for r in rates.values()):
+        from planner.errors import InfeasibleProblem
+
+        raise InfeasibleProblem(
+            "no velocity, acceleration or jerk limit is given, so nothing sets the duration: give "
+            "v_max (or an arm whose URDF has velocity limits), a_max or j_max",
+            status="no_limits",
+        )
+    model = _model(arm, scene, margin)
+    check_endpoint(model, q0, "start")
+    rng = np.random.default_rng(seed)
+    goals, source, candidates = goal_configurations(model, q0, target, seed=seed)
+    goal_time = time.perf_counter() - clock
+
+    tick = time.perf_counter()
+    segments = Segments(model)
+    path = seed_path(
+        segments,
+        q0,
+        goals,
+        rng=rng,
+        step=step,
+        max_iterations=max_iterations,
+        shortcuts=shortcuts,
+        deadline=clock + time_limit,
+    )
+    q_goal = goals[path.goal]
+    seed_time = time.perf_counter() - tick
+
+    vertices = path.vertices
+    edges = vertices.shape[0] - 1
+    total = int(np.clip(_INTERVALS_PER_EDGE * edges, _MIN_INTERVALS, _MAX_INTERVALS))
+    counts = allocate(vertices, total, weights=rates["v_max"])
+    K = int(counts.sum()) + 1
+    layout = Layout(arm.n, K)
+    seed_states = polyline_states(vertices, counts)
+
+    tick = time.perf_counter()
+    certify_time = 0.0
+    chosen, reason, sqp_iterations, rounds = None, "", 0, 0
+    if optimize:
+        chosen, reason, sqp_iterations, rounds, certify_time = _optimized(
+            model,
+            arm,
+            layout,
+            q0,
+            q_goal,
+            seed_states,
+            rates,
+            clearance=margin + clearance,
+            cuts=cuts,
+            tol=tol,
+        )
+    else:
+        reason = "optimize=False"
+    optimize_time = time.perf_counter() - tick - certify_time
+    seed_sol = _solution(layout, seed_states, rates, arm, q0, q_goal)
+    status = "optimized"
+    if chosen is None:
+        status = "fallback"
+        cert, spent = _certified(model, arm, seed_sol, tol)
+        certify_time += spent
+        if not cert.ok:
+            raise NotConverged(
+                f"no certified motion: the optimizer gave none ({reason}) and the seed polyline's "
+                f"motion was refused by the certificate ({cert.reason})",
+                status="uncertified",
+                solver="sqp-daqp",
+            )
+        chosen = _Attempt(seed_sol, cert, spent)
+    sol, cert = chosen.sol, chosen.certificate
+    lower, upper = checked_limits(arm, q0, q_goal)
+    ratios = sol.rate_ratios(rates["v_max"], rates["a_max"], rates["j_max"])
+    pair_names = None if cert.pair is None else list(model.pairs[cert.pair].names)
+    info = PlanInfo(
+        status=status,
+        iterations=sqp_iterations,
+        solver="sqp-daqp",
+        fallback_reason=None if status == "optimized" else reason,
+        margin=margin,
+        clearance=clearance,
+        duration=sol.duration,
+        knots=K,
+        cost=sol.joint_cost,
+        seed_cost=seed_sol.joint_cost,
+        velocity_ratio=ratios["velocity"],
+        acceleration_ratio=ratios["acceleration"],
+        jerk_ratio=ratios["jerk"],
+        limit_margin=-sol.limit_excess(lower, upper),
+        min_clearance=float(cert.min_clearance),
+        certificate={
+            "ok": bool(cert.ok),
+            "min_clearance": float(cert.min_clearance),
+            "margin": float(cert.margin),
+            "tol": float(cert.tol),
+            "evaluations": int(cert.evaluations),
+            "windows": int(len(cert.window_bounds)),
+            "pair": cert.pair,
+            "pair_names": pair_names,
+        },
+        goal_source=source,
+        goal_candidates=candidates,
+        goal=q_goal.tolist(),
+        seed_iterations=path.iterations,
+        seed_nodes=path.nodes,
+        seed_vertices=int(vertices.shape[0]),
+        seed_lazy=path.lazy,
+        seed_evaluations=segments.evaluations,
+        cuts=rounds,
+        rng_seed=seed,
+        goal_time=goal_time,
+        seed_time=seed_time,
+        optimize_time=optimize_time,
+        certify_time=certify_time,
+        planning_time=time.perf_counter() - clock,
+    )
+    return _trajectory(arm, sol, info)
+
+
+def _optimized(model, arm, layout, q0, q_goal, seed_states, rates, *, clearance, cuts, tol):
+    """Run the optimizer and the cuts: (attempt or None, reason, iterations, cuts, certify time [s])."""
+    K = layout.knots
+    qp = ClearanceQP(model, K, q0, q_goal, clearance=clearance)
+    U_seed = seed_states[3]
+    _, d_seed, _ = qp.distances(U_seed)
+    qp.required(d_seed)
+    U, iterations, certify_time = U_seed, 0, 0.0
+    reason = ""
+    for round_ in range(cuts + 1):
+        try:
+            res = qp.solve(U)
+        except PlannerError as exc:
+            return None, f"the sequential QP failed: {exc}", iterations, round_, certify_time
+        iterations += res.iterations
+        if res.violation > 1e-6:
+            return (
+                None,
+                f"the sequential QP ended {res.status} ({res.violation:.3g} m short)",
+                iterations,
+                round_,
+                certify_time,
+            )
+        U = res.U
+        try:
+            sol = _solution(layout, _states(U, q0, q_goal, K), rates, arm, q0, q_goal)
+        except PlannerError as exc:
+            return None, str(exc), iterations, round_, certify_time
+        cert, spent = _certified(model, arm, sol, tol)
+        certify_time += spent
+        if cert.ok:
+            return _Attempt(sol, cert, spent), "", iterations, round_, certify_time
+        reason = f"the optimized motion's certificate failed after {round_} cuts: {cert.reason}"
+        if round_ == cuts:
+            break
+        s_fail = float(cert.t_fail) / sol.duration
+        width = 0.5 / (K - 1)
+        s_new = np.clip(s_fail + width * np.linspace(-1.0, 1.0, 5), 1e-6, 1.0 - 1e-6)
+        seed_q = q0 + _basis(K, s_new) @ U_seed
+        d_new = np.stack([model.signed_distances(np.ascontiguousarray(q))[0] for q in seed_q])
+        qp.add_samples(s_new, d_new, raise_by=0.002 * (round_ + 1))
+    return None, reason, iterations, cuts, certify_time
+
+
+def _basis(K: int, s: np.ndarray) -> np.ndarray:
+    from planner.planning.optimize import sample_basis
+
+    return sample_basis(K, s)
