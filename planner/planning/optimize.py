@@ -112,10 +112,10 @@ class ClearanceQP:
         q_goal: np.ndarray,
         *,
         clearance: float,
-        sub: int = 3,
+        sub: int = 2,
         activation: float = 0.03,
         per_pair: int = 3,
-        slack: float = 0.0,
+        slack: float = 0.0005,
     ):
         self.model = model
         arm = model.arm
@@ -156,9 +156,8 @@ class ClearanceQP:
         lo[0, -1], hi[0, -1] = np.minimum(lo[0, -1], self.q_goal), np.maximum(hi[0, -1], self.q_goal)
         P1 = (Gq + h / 3 * Gv)[inner]
         P2 = (Gq + 2 * h / 3 * Gv + h**2 / 6 * Ga)[inner]
-        self.A_knot = self._joint_rows(Gq[inner])
-        self.knot_lo = ((arm.lower + LIMIT_MARGIN) - self.q0)[:, None].repeat(K - 2, axis=1).ravel()
-        self.knot_hi = ((arm.upper - LIMIT_MARGIN) - self.q0)[:, None].repeat(K - 2, axis=1).ravel()
+        self.lim_lo = np.minimum(arm.lower + LIMIT_MARGIN, np.minimum(self.q0, self.q_goal)) - self.q0
+        self.lim_hi = np.maximum(arm.upper - LIMIT_MARGIN, np.maximum(self.q0, self.q_goal)) - self.q0
         self.A_bez = np.vstack([self._joint_rows(P1), self._joint_rows(P2)])
         self.bez_lo = np.concatenate([(lo[i, 1:] - self.q0).T.ravel() for i in (0, 1)])
         self.bez_hi = np.concatenate([(hi[i, 1:] - self.q0).T.ravel() for i in (0, 1)])
@@ -216,11 +215,17 @@ class ClearanceQP:
         fm, fp = np.nonzero(forced)
         return np.r_[m_idx, fm], np.r_[p_idx, fp]
 
-    def _qp(self, U: np.ndarray, Qs, d, J, m_idx, p_idx, radius: float, scale: float, jerk: float):
+    def _qp(
+        self, U: np.ndarray, Qs, d, J, m_idx, p_idx, radius: float, scale: float, jerk: float, lift: float
+    ):
         """Solve the QP at U (module docstring): U_new (N, n), or None when DAQP fails.
 
         Solved in the scaled jerks Ũ = U / ``jerk`` with every row scaled to unit norm (the
-        condensed triple integrator is otherwise badly conditioned), cost h ‖U‖² / ``scale``.
+        condensed triple integrator is otherwise badly conditioned).
+        Each clearance row asks ``lift`` [m] more than b (room for the rows' curvature); a row
+        the current point violates asks only half the way back (a feasibility step);
+        Bézier rows farther than 2 Δ + :data:`_BEZIER_NEAR` from their limits are left out (a
+        step moves a Bézier point at most about Δ).
         """
         import daqp
 
@@ -229,22 +234,32 @@ class ClearanceQP:
         nu, R = N * n, m_idx.size
         rows_c = (self.Phi[m_idx][:, :, None] * J[m_idx, p_idx][:, None, :]).reshape(R, nu)
         Jr = J[m_idx, p_idx]
-        rhs_c = self.floor[m_idx, p_idx] - d[m_idx, p_idx] + np.einsum("rj,rj->r", Jr, Qs[m_idx] - self.q0)
-        knots_now = (self.Gq[1:-1] @ U).T.ravel()  # (n (K − 2),) q_k − q0, joint-major
-        klo = np.maximum(self.knot_lo, knots_now - radius)
-        khi = np.minimum(self.knot_hi, knots_now + radius)
-        A = np.vstack([self.A_eq, self.A_knot, self.A_bez, rows_c]) * jerk
-        lo = np.concatenate([self.b_eq, klo, self.bez_lo, rhs_c])
-        hi = np.concatenate([self.b_eq, khi, self.bez_hi, np.full(R, np.inf)])
+        now_c = np.einsum("rj,rj->r", Jr, Qs[m_idx] - self.q0)
+        rhs_c = self.floor[m_idx, p_idx] + lift - d[m_idx, p_idx] + now_c
+        rhs_c = np.where(rhs_c > now_c, now_c + 0.5 * (rhs_c - now_c), rhs_c)
+        A_s = self._joint_rows(self.Phi)  # every sample's position, joint-major
+        now = (Qs - self.q0).T.ravel()
+        M = self.Phi.shape[0]
+        klo = np.maximum(np.repeat(self.lim_lo, M), now - radius)
+        khi = np.minimum(np.repeat(self.lim_hi, M), now + radius)
+        bez_now = self.A_bez @ U.ravel()
+        near = np.minimum(bez_now - self.bez_lo, self.bez_hi - bez_now) < 2.0 * radius + _BEZIER_NEAR
+        A = np.vstack([self.A_eq, A_s, self.A_bez[near], rows_c]) * jerk
+        lo = np.concatenate([self.b_eq, klo, self.bez_lo[near], rhs_c])
+        hi = np.concatenate([self.b_eq, khi, self.bez_hi[near], np.full(R, np.inf)])
         norm = np.linalg.norm(A, axis=1)
         norm[norm == 0] = 1.0
         A /= norm[:, None]
         lo, hi = lo / norm, np.where(np.isfinite(hi), hi / norm, _INF)
         sense = np.zeros(A.shape[0], dtype=np.int32)
         sense[: self.A_eq.shape[0]] = 5
-        H = np.eye(nu) * (2.0 * self.h * jerk * jerk / scale)
+        # the cost h ‖U‖² scaled to ½ ‖Ũ‖² (same minimizer); rows of unit norm in Ũ, which moves
+        # the positions by about its own size (``jerk`` = 1 / max ‖φ_m‖), so DAQP's tolerance is
+        # a tolerance in radians and metres
         with silenced():
-            z, _, flag, _ = daqp.solve(H, np.zeros(nu), A, hi, lo, sense, iter_limit=20000)
+            z, _, flag, _ = daqp.solve(
+                np.eye(nu), np.zeros(nu), A, hi, lo, sense, iter_limit=20000, primal_tol=1e-10
+            )
         if flag < 1 or z is None or not np.all(np.isfinite(z)):
             return None
         return np.asarray(z).reshape(N, n) * jerk
@@ -257,18 +272,19 @@ class ClearanceQP:
         radius: float = 0.3,
         min_radius: float = 1e-4,
         tol: float = 1e-4,
-        feasibility_tol: float = 1e-6,
+        feasibility_tol: float = 2e-4,
     ) -> OptimizeResult:
-        """Run the SQP from a feasible U0 (N, n) (module docstring); ``required`` must have been set.
+        """Run the SQP from U0 (N, n) (module docstring); ``required`` must have been set.
 
         ``radius`` [rad] the first trust region on the knots; ``tol`` the predicted decrease,
-        relative to the cost, below which it stops. A step is kept when it lowers the cost and
-        leaves every sample row met (to ``feasibility_tol`` [m] beyond the current point's
-        worst); otherwise the trust region shrinks, and the rows the step violated join the QP.
+        relative to the cost, below which it stops. From a feasible point a step is kept when
+        it leaves every sample row met (to ``feasibility_tol`` [m]); from an infeasible one
+        (rows added after a failed certificate) when it reduces the largest violation.
+        Otherwise the trust region shrinks, and the rows the step violated join the QP.
         """
         U = np.array(U0, dtype=float)
         scale = max(self.cost(U), 1e-12)
-        jerk = max(float(np.abs(U).max()), 1.0)
+        jerk = 1.0 / float(np.linalg.norm(self.Phi, axis=1).max())
         Qs, d, J = self.distances(U)
         forced = np.zeros(d.shape, dtype=bool)
         worst = float(self.violation(d).max(initial=0.0))
@@ -277,7 +293,7 @@ class ClearanceQP:
             it += 1
             m_idx, p_idx = self._active(d, forced)
             rows = int(m_idx.size)
-            U_new = self._qp(U, Qs, d, J, m_idx, p_idx, radius, scale, jerk)
+            U_new = self._qp(U, Qs, d, J, m_idx, p_idx, radius, scale, jerk, 0.5 * feasibility_tol)
             if U_new is None:
                 radius *= 0.25
                 if radius < min_radius:
@@ -285,19 +301,25 @@ class ClearanceQP:
                     break
                 continue
             cost, cost_new = self.cost(U), self.cost(U_new)
-            if cost - cost_new <= tol * cost:
+            if worst <= feasibility_tol and cost - cost_new <= tol * cost:
                 status = "converged"
                 break
             Qs_new, d_new, J_new = self.distances(U_new)
             viol_new = self.violation(d_new)
             worst_new = float(viol_new.max(initial=0.0))
-            step = float(np.max(np.abs(self.Gq[1:-1] @ (U_new - U))))
-            if worst_new <= max(worst, feasibility_tol):
-                U, Qs, d, J, worst = U_new, Qs_new, d_new, J_new, worst_new
-                if step > 0.9 * radius:
-                    radius = min(2.0 * radius, 2.0)
+            step = float(np.max(np.abs(Qs_new - Qs)))
+            if worst <= feasibility_tol:
+                kept = worst_new <= feasibility_tol
             else:
-                forced |= viol_new > 0
+                kept = worst_new < worst
+            if kept:
+                U, Qs, d, J, worst = U_new, Qs_new, d_new, J_new, worst_new
+                if step > 0.9 * radius and worst_new <= 0.25 * feasibility_tol:
+                    radius = min(2.0 * radius, 2.0)  # the model held at the edge of the region
+                elif worst_new > 0.5 * feasibility_tol:
+                    radius *= 0.7  # kept, but the rows' curvature shows
+            else:
+                forced |= viol_new > max(worst, feasibility_tol)
                 radius = 0.5 * min(radius, max(step, min_radius))
                 if radius < min_radius:
                     status = "trust_region"
@@ -307,3 +329,6 @@ class ClearanceQP:
 
 #: What DAQP reads as an infinite bound.
 _INF = 1e30
+
+#: [rad] Bézier rows within 2 Δ + this of a limit are kept in the QP.
+_BEZIER_NEAR = 0.05

@@ -52,9 +52,12 @@ from planner.trajopt.transcription import Layout, Solution, checked_limits
 __all__ = ["plan"]
 
 #: Intervals of the optimizer's cubic per polyline edge, and their bounds.
-_INTERVALS_PER_EDGE = 10
+_INTERVALS_PER_EDGE = 5
 _MIN_INTERVALS = 24
-_MAX_INTERVALS = 64
+_MAX_INTERVALS = 40
+#: [m] The seed's edges are proven this far above the margin (or half the way to the start's
+#: and goal's clearance when that is less), so that the certificate of its motion has room.
+_EDGE_CLEARANCE = 0.001
 
 
 def _rates(value, arm: Arm, name: str, *, cap: float = 1e4):
@@ -269,6 +272,15 @@ def plan(
 
     tick = time.perf_counter()
     segments = Segments(model)
+    ends = min(segments.clearance_bound(q) for q in (q0, *goals))
+    if ends < margin:
+        raise NotConverged(
+            f"the clearance bound at the start or goal, {ends:.3g} m, is below the margin {margin:g} m "
+            "(the exact clearance is within the exact distance's tolerance of it): no segment "
+            "from there can be proven; lower the margin",
+            status="unproven_ends",
+        )
+    segments.target = margin + min(_EDGE_CLEARANCE, 0.5 * (ends - margin))
     path = seed_path(
         segments,
         q0,
@@ -387,7 +399,7 @@ def _optimized(model, arm, layout, q0, q_goal, seed_states, rates, *, clearance,
         except PlannerError as exc:
             return None, f"the sequential QP failed: {exc}", iterations, round_, certify_time
         iterations += res.iterations
-        if res.violation > 1e-6:
+        if res.violation > 2e-4:
             return (
                 None,
                 f"the sequential QP ended {res.status} ({res.violation:.3g} m short)",

@@ -107,13 +107,14 @@ class _Search:
     """One RRT-Connect search (the state shared by extend and connect).
 
     ``lazy``: an edge is only screened (:meth:`Segments.screened`), and the path found is
-    proven afterwards; else every edge is proven as it is added.
+    proven afterwards; else every edge is proven as it is added. Either way a new node's
+    clearance bound must be ≥ the segments' target plus ``state_clearance``.
     """
 
     def __init__(self, segments: Segments, step: float, state_clearance: float, *, lazy: bool):
         self.segments = segments
         self.step = step
-        self.floor = segments.margin + state_clearance
+        self.floor = segments.target + state_clearance
         self.lazy = lazy
 
     def extend(self, tree: _Tree, x: np.ndarray) -> tuple[int, int]:
@@ -129,14 +130,11 @@ class _Search:
         seg = self.segments
         if not seg.screened(q, new):
             return _TRAPPED, -1
-        if self.lazy:
-            ell = np.full(tree.L.shape[1], np.nan)  # not evaluated: the path is proven afterwards
-        else:
-            ell = seg.bounds(new)
-            if ell.size and float(ell.min()) < self.floor:
-                return _TRAPPED, -1
-            if not seg.free(q, new, bounds_a=tree.L[i], screen=False):
-                return _TRAPPED, -1
+        ell = seg.bounds(new)
+        if ell.size and float(ell.min()) < self.floor:
+            return _TRAPPED, -1
+        if not self.lazy and not seg.free(q, new, bounds_a=tree.L[i], screen=False):
+            return _TRAPPED, -1
         j = tree.add(new, ell, i)
         return (_REACHED if reached else _ADVANCED), j
 
@@ -161,7 +159,7 @@ def seed_path(
     step: float,
     max_iterations: int,
     shortcuts: int,
-    state_clearance: float = 0.002,
+    state_clearance: float = 0.005,
     deadline: float | None = None,
 ) -> SeedPath:
     """Return a proven-free, shortcut polyline from ``start`` (n,) to one of ``goals`` (k, n).

@@ -61,6 +61,8 @@ class Segments:
 
     Attributes
     ----------
+    target : float
+        [m] The clearance a free segment keeps (≥ the margin; default the margin): the walk's m.
     evaluations : int
         Bound evaluations so far.
     weights : ndarray (E, n)
@@ -75,6 +77,7 @@ class Segments:
         arm = model.arm
         self.model = model
         self.margin = float(model.margin)
+        self.target = self.margin
         self.threshold = self.margin + float(exact_within)
         self.resolution = float(resolution)
         self.max_steps = int(max_steps)
@@ -85,6 +88,11 @@ class Segments:
         """Return ℓ(q) (E,) [m]: proven lower bounds on the exact pairs' distances at q (n,)."""
         self.evaluations += 1
         return self.model.pair_lower_bounds(q, threshold=self.threshold)
+
+    def clearance_bound(self, q: np.ndarray) -> float:
+        """Return min_e ℓ_e(q) [m] (+inf without pairs)."""
+        ell = self.bounds(q)
+        return float(ell.min()) if ell.size else float("inf")
 
     def rates(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Return r (E,) [m]: the most any point of each pair moves along a → b (module docstring)."""
@@ -99,7 +107,7 @@ class Segments:
     def free(
         self, a: np.ndarray, b: np.ndarray, *, bounds_a: np.ndarray | None = None, screen: bool = True
     ) -> bool:
-        """Return whether the segment a → b (n,) is proven ≥ the margin at every point.
+        """Return whether the segment a → b (n,) is proven ≥ :attr:`target` at every point.
 
         ``bounds_a``: ℓ(a) when the caller has it (saves one evaluation); ``screen``: run the
         screen first.
@@ -113,8 +121,8 @@ class Segments:
         rate = self.rates(a, b)
         moving = rate > 0
         if not np.any(moving):
-            return bool(np.all(ell >= self.margin))
-        m, s = self.margin, 0.0
+            return bool(np.all(ell >= self.target))
+        m, s = self.target, 0.0
         for _ in range(self.max_steps):
             excess = ell - m
             if np.any(excess < 0):
