@@ -136,6 +136,27 @@ def _run(args, term) -> tuple[int, str]:
     return 0, f"{report.markdown([result])}\nwrote {count} files to {folder}"
 
 
+def _plan(args, term) -> tuple[int, str]:
+    """``planner plan``: solve a plan problem; write <name>.npz and <name>.csv; one summary line."""
+    from planner.planning import plan
+    from planner.planning.problem import load_plan
+
+    problem = load_plan(args.problem)
+    with _output(args.out) as out:
+        traj = plan(problem.arm, problem.scene, problem.start, problem.goal, dt=args.dt, **problem.options)
+        files = [f"{problem.name}.npz", f"{problem.name}.csv"]
+        for name in files:
+            traj.save(out.path(name))
+        out.commit(files)
+    r = traj.result
+    text = (
+        f"{problem.name}: {r.status}, motion {r.duration:.3f} s, joint jerk {r.cost:.4g} rad²/s⁵, "
+        f"certified clearance ≥ {1e3 * r.min_clearance:.2f} mm, planned in {r.planning_time:.2f} s; "
+        f"wrote {len(files)} files to {args.out}"
+    )
+    return 0, text
+
+
 def _compare(args, term) -> tuple[int, str]:
     from planner import plots, problems, report
 
@@ -403,6 +424,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plots", action="store_true", help="write workspace maps and distributions")
     p.add_argument("--check", action="store_true", help="exit 1 when a [sweep.expect] quantile is not met")
     p.set_defaults(func=_sweep)
+
+    p = sub.add_parser(
+        "plan", help="plan a certified collision-free minimum-jerk motion (a problem file with [goal])"
+    )
+    p.add_argument("problem", help="a plan problem file (.toml): [robot], [start], [goal], [scene]")
+    p.add_argument("--out", default="planner-plan", help="output folder (default: planner-plan)")
+    p.add_argument(
+        "--dt", type=float, default=0.01, help="sample step of the written files [s] (default 0.01)"
+    )
+    p.set_defaults(func=_plan)
 
     p = sub.add_parser("demo", help="print the ARMAR and HOAP-2 arms with an FK/Jacobian example")
     p.set_defaults(func=_demo)

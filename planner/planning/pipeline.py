@@ -25,10 +25,12 @@ from typing import Any
 import numpy as np
 
 from planner._checks import (
+    MAX_DT,
     MAX_DURATION,
     MAX_JERK,
     MAX_LENGTH,
     MAX_MAGNITUDE,
+    MIN_DT,
     MIN_DURATION,
     as_pose,
     as_rates,
@@ -36,6 +38,7 @@ from planner._checks import (
     check_instance,
     check_number,
     check_positive,
+    check_samples,
 )
 from planner.errors import InvalidInput, NotConverged, PlannerError
 from planner.planning.goals import check_endpoint, goal_configurations
@@ -120,11 +123,16 @@ def _solution(layout: Layout, states, rates: dict, arm: Arm, q0, q_goal) -> Solu
     return sol
 
 
-def _trajectory(arm: Arm, sol: Solution, info: PlanInfo) -> Trajectory:
-    jerk = np.vstack([sol.jerk, sol.jerk[-1:]])
-    return Trajectory(
-        sol.times, sol.q, qd=sol.qd, qdd=sol.qdd, arm=arm, info=info, extras={"jerk": jerk}, cubic=sol
-    )
+def _trajectory(arm: Arm, sol: Solution, info: PlanInfo, dt: float | None) -> Trajectory:
+    """Return the result: samples at the knots (or every dt at most), the cubic kept."""
+    if dt is None:
+        t, q, qd, qdd = sol.times, sol.q, sol.qd, sol.qdd
+        jerk = np.vstack([sol.jerk, sol.jerk[-1:]])
+    else:
+        check_samples(sol.duration, "plan samples", dt=dt)
+        t = np.linspace(0.0, sol.duration, max(int(np.ceil(sol.duration / dt - 1e-9)), 1) + 1)
+        q, qd, qdd, jerk = sol.sample(t)
+    return Trajectory(t, q, qd=qd, qdd=qdd, arm=arm, info=info, extras={"jerk": jerk}, cubic=sol)
 
 
 def _certified(model, arm: Arm, sol: Solution, tol: float) -> tuple[Any, float]:
@@ -165,6 +173,7 @@ def plan(
     cuts: int = 3,
     optimize: bool = True,
     tol: float = 1e-3,
+    dt: float | None = None,
 ) -> Trajectory:
     """Plan a certified, collision-free, minimum-jerk, rest-to-rest motion from start to goal.
 
@@ -214,11 +223,14 @@ def plan(
         False skips the optimizer: the certified seed motion is returned (status "fallback").
     tol : float
         [m] Accuracy of the certificate's ``min_clearance``.
+    dt : float, optional
+        [s] Sample the result every dt at most (evenly, both ends included; MIN_DT … MAX_DT);
+        default: at the knots.
 
     Returns
     -------
     Trajectory
-        Sampled at its knots, its exact piecewise cubic kept (``at(t)`` evaluates it at any
+        Sampled at its knots (or every ``dt``), its exact piecewise cubic kept (``at(t)`` evaluates it at any
         time), at rest at both ends; ``result`` a :class:`~planner.results.PlanInfo` with the
         certificate. Within the position limits and v_max, a_max, j_max at every time (exact
         ranges of the cubic), certified collision-free on the exact model with the margin.
@@ -254,6 +266,8 @@ def plan(
     shortcuts = check_count(shortcuts, "shortcuts", min=0, cap=100_000)
     cuts = check_count(cuts, "cuts", min=0, cap=20)
     tol = check_positive(tol, "tol [m]", min=1e-9, max=MAX_LENGTH)
+    if dt is not None:
+        dt = check_positive(dt, "dt [s]", min=MIN_DT, max=MAX_DT)
     if not isinstance(optimize, bool):
         raise InvalidInput(f"optimize: expected True or False, got {optimize!r}")
     if all(r is None for r in rates.values()):
@@ -381,7 +395,7 @@ def plan(
         certify_time=certify_time,
         planning_time=time.perf_counter() - clock,
     )
-    return _trajectory(arm, sol, info)
+    return _trajectory(arm, sol, info, dt)
 
 
 def _optimized(model, arm, layout, q0, q_goal, seed_states, rates, *, clearance, cuts, tol):
