@@ -11,6 +11,7 @@ from planner.errors import (
     SolverError,
     Unreachable,
 )
+from planner.planning import plan
 from planner.trajectory import Trajectory
 
 __all__ = [
@@ -23,6 +24,7 @@ __all__ = [
     "NotConverged",
     "PlannerWarning",
     "Trajectory",
+    "plan",
     "control",
     "ik",
     "kinematics",

@@ -1,0 +1,396 @@
+"""planner.plan on MotionBenchMaker Panda problems, checked against truths built here.
+
+* **collision**: an independent check made in this file from the URDF (``pin.buildGeomFromUrdf``
+  for the objects, their joints and placements; each mesh read again by this file's OBJ reader
+  into a coal BVH, as coal's assimp loader mis-joins the parts of link6.obj; every pair, the
+  SRDF's removed; the scene's shapes as coal primitives) on ``at(t)`` resampled densely, not
+  the planner's certificate;
+* **limits**: the exact ranges of the trajectory's own piecewise polynomial (its derivatives'
+  roots, :class:`planner.polynomial.PiecewisePolynomial`) and finite differences of dense samples;
+* **optimality**: without obstacles the plan is the transcription's optimum, which
+  :func:`planner.trajopt.min_jerk` (per-joint convex QPs) computes independently;
+* **poses**: forward kinematics of the last configuration.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import planner as pl
+from planner.collision import Scene, Shape
+from planner.collision.yaml_safe import read_yaml
+from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, Unreachable
+from planner.results import PlanInfo
+
+MBM = Path(__file__).parent / "data" / "mbm" / "panda"
+PROBLEMS = MBM / "problems"
+#: Franka's published acceleration limits of the Panda [rad/s²].
+A_MAX = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+
+
+@functools.cache
+def panda():
+    return pl.robots.from_urdf(
+        MBM / "panda.urdf", tip="panda_hand", srdf=MBM / "panda.srdf", spheres=MBM / "panda_spherized.urdf"
+    )
+
+
+@functools.cache
+def request(scenario: str, index: int) -> tuple[Scene, np.ndarray, np.ndarray]:
+    """(scene, start, goal) of a MotionBenchMaker problem (fingers dropped)."""
+    arm = panda()
+    folder = PROBLEMS / f"{scenario}_panda"
+    scene = Scene.from_moveit(folder / f"scene{index:04d}.yaml")
+    req = read_yaml(folder / f"request{index:04d}.yaml")
+    js = req["start_state"]["joint_state"]
+    start = np.array([js["position"][js["name"].index(n)] for n in arm.joint_names])
+    goal = {c["joint_name"]: c["position"] for c in req["goal_constraints"][0]["joint_constraints"]}
+    return scene, start, np.array([goal[n] for n in arm.joint_names])
+
+
+# -- the independent collision check --------------------------------------------------------------
+
+
+def _obj(path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and triangles of a Wavefront OBJ file (polygons split into fans)."""
+    V, F = [], []
+    with open(path) as fh:
+        for line in fh:
+            w = line.split()
+            if w and w[0] == "v":
+                V.append([float(x) for x in w[1:4]])
+            elif w and w[0] == "f":
+                idx = [int(x.split("/")[0]) for x in w[1:]]
+                idx = [i - 1 if i > 0 else len(V) + i for i in idx]
+                F += [[idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1)]
+    return np.array(V), np.array(F)
+
+
+def _bvh(path):
+    V, F = _obj(path)
+    bvh = coal.BVHModelOBBRSS()
+    bvh.beginModel(len(F), len(V))
+    bvh.addVertices(V)
+    bvh.addTriangles(F)
+    bvh.endModel()
+    return bvh
+
+
+def _primitive(shape: Shape):
+    d = shape.dims
+    return {
+        "box": lambda: coal.Box(*d),
+        "sphere": lambda: coal.Sphere(d[0]),
+        "cylinder": lambda: coal.Cylinder(d[0], d[1]),
+        "capsule": lambda: coal.Capsule(d[0], d[1]),
+    }[shape.kind]()
+
+
+class Independent:
+    """The Panda's URDF meshes and a scene's primitives in a Pinocchio GeometryModel."""
+
+    def __init__(self, scene: Scene | None):
+        self.model = panda().model
+        self.data = self.model.createData()
+        g = pin.buildGeomFromUrdf(self.model, str(MBM / "panda.urdf"), pin.COLLISION, package_dirs=[str(MBM)])
+        links = len(g.geometryObjects)
+        for obj in g.geometryObjects:
+            obj.geometry = _bvh(obj.meshPath)
+        g.addAllCollisionPairs()
+        with open(MBM / "panda.srdf") as fh:
+            pin.removeCollisionPairsFromXML(self.model, g, fh.read())
+        for obj in [] if scene is None else scene.objects:
+            for k, shape in enumerate(obj.shapes):
+                placement = pin.SE3(shape.pose[:3, :3], shape.pose[:3, 3])
+                gid = g.addGeometryObject(
+                    pin.GeometryObject(f"{obj.name}/{k}", 0, placement, _primitive(shape))
+                )
+                for i in range(links):
+                    if not scene.is_allowed(g.geometryObjects[i].name.rsplit("_", 1)[0], obj.name):
+                        g.addCollisionPair(pin.CollisionPair(i, gid))
+        self.geometry = g
+        self.gdata = pin.GeometryData(g)
+
+    def closer_than(self, q, distance: float) -> bool:
+        """Whether some pair is closer than ``distance`` [m] (coal's security margin) at q."""
+        for request in self.gdata.collisionRequests:
+            request.security_margin = distance
+        return pin.computeCollisions(self.model, self.data, self.geometry, self.gdata, q, True)
+
+    def clearance(self, q) -> float:
+        """The least distance over the pairs; 0 where a pair is in contact."""
+        if self.closer_than(q, 0.0):
+            return 0.0
+        pin.computeDistances(self.model, self.data, self.geometry, self.gdata, q)
+        return min(r.min_distance for r in self.gdata.distanceResults)
+
+
+def verify(traj: pl.Trajectory, scene, *, dt: float = 0.002, every: int = 10) -> float:
+    """Resample at(t) every dt: 0 on a contact at any sample, else the least clearance of every ``every``-th."""
+    t = np.linspace(traj.t[0], traj.t[-1], int(np.ceil(traj.duration / dt)) + 1)
+    check = Independent(scene)
+    Q = traj.at(t)[0]
+    if any(check.closer_than(q, 0.0) for q in Q):
+        return 0.0
+    return min(check.clearance(q) for q in Q[::every])
+
+
+# -- one solved problem, checked --------------------------------------------------------------------
+
+
+@functools.cache
+def box_plan() -> pl.Trajectory:
+    scene, start, goal = request("box", 1)
+    return pl.plan(panda(), scene, start, goal, a_max=A_MAX)
+
+
+def test_mbm_box_problem_is_free_on_the_meshes_between_samples_and_the_bound_holds():
+    traj = box_plan()
+    scene, start, goal = request("box", 1)
+    r = traj.result
+    assert isinstance(r, PlanInfo)
+    assert r.status == "optimized" and r.certificate["ok"]
+    least = verify(traj, scene)
+    assert least > 0.0
+    # the certificate's bound is a lower bound of the true clearance (coal's tolerance aside)
+    assert r.min_clearance <= least + 1e-6
+    # rest to rest, from the start to the goal exactly
+    q, qd, qdd = traj.at(np.array([traj.t[0], traj.t[-1]]))
+    np.testing.assert_array_equal(q[0], start)
+    np.testing.assert_allclose(q[1], goal, atol=1e-12)
+    np.testing.assert_allclose(qd, 0.0, atol=1e-9)
+    np.testing.assert_allclose(qdd, 0.0, atol=1e-6)
+
+
+def test_limits_hold_at_every_time_and_the_duration_is_the_shortest():
+    traj = box_plan()
+    arm = panda()
+    p = traj.polynomial
+    low, high = p.ranges(0)
+    assert np.all(low.min(axis=0) >= arm.lower - 1e-12) and np.all(high.max(axis=0) <= arm.upper + 1e-12)
+    v = np.maximum(*(np.abs(x) for x in p.ranges(1))).max(axis=0)
+    a = np.maximum(*(np.abs(x) for x in p.ranges(2))).max(axis=0)
+    ratio = max(float(np.max(v / arm.v_max)), float(np.max(a / A_MAX)))
+    assert ratio <= 1.0
+    assert ratio > 1.0 - 1e-6  # a limit is reached: no shorter duration keeps them
+    # dense finite differences agree with the exact ranges
+    t = np.linspace(traj.t[0], traj.t[-1], 20001)
+    q = traj.at(t)[0]
+    fd = np.diff(q, axis=0) / np.diff(t)[:, None]
+    assert np.all(np.abs(fd).max(axis=0) <= arm.v_max * (1 + 1e-6))
+
+
+def test_same_seed_same_trajectory():
+    scene, start, goal = request("box", 1)
+    again = pl.plan(panda(), scene, start, goal, a_max=A_MAX)
+    first = box_plan()
+    np.testing.assert_array_equal(again.t, first.t)
+    np.testing.assert_array_equal(again.q, first.q)
+    assert again.result.seed_iterations == first.result.seed_iterations > 0
+
+
+def test_without_obstacles_the_plan_is_the_transcriptions_optimum():
+    arm = panda()
+    start = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    goal = start + np.array([0.5, 0.2, -0.3, 0.4, 0.3, -0.2, 0.6])
+    traj = pl.plan(arm, None, start, goal)
+    r = traj.result
+    assert r.status == "optimized" and r.seed_vertices == 2
+    ref = pl.trajopt.min_jerk(
+        arm, start, q_goal=goal, duration=r.duration, knots=r.knots, cost="joint", v_max=None, solver="qp"
+    )
+    assert r.cost == pytest.approx(ref.info["joint_jerk"], rel=1e-5)
+    np.testing.assert_allclose(traj.q, ref.q, atol=1e-5)
+
+
+def test_pose_goal_comes_from_the_closed_form_intervals():
+    scene, start, goal = request("box", 2)
+    arm = panda()
+    T = arm.fk(goal)
+    traj = pl.plan(arm, scene, start, T, a_max=A_MAX)
+    r = traj.result
+    assert r.goal_source == "closed-form" and r.goal_candidates > 1
+    np.testing.assert_allclose(arm.fk(traj.q[-1]), T, atol=1e-9)
+    assert verify(traj, scene, dt=0.005) > 0.0
+
+
+def test_the_fallback_is_the_certified_seed_motion(monkeypatch):
+    from planner.planning import optimize
+
+    def fail(self, U0, **kw):
+        raise NotConverged("forced failure", status="forced")
+
+    monkeypatch.setattr(optimize.ClearanceQP, "solve", fail)
+    scene, start, goal = request("box", 1)
+    traj = pl.plan(panda(), scene, start, goal, a_max=A_MAX)
+    r = traj.result
+    assert r.status == "fallback" and "forced failure" in r.fallback_reason
+    assert r.cost == pytest.approx(r.seed_cost)
+    assert verify(traj, scene, dt=0.005) > 0.0
+    # it stops at every vertex of the polyline: the path is the polyline
+    p = traj.polynomial
+    qd = p(np.asarray(p.breaks), 1)
+    stops = np.flatnonzero(np.all(np.abs(qd) < 1e-9, axis=1))
+    assert stops.size >= r.seed_vertices
+
+
+# -- the stages ---------------------------------------------------------------------------------------
+
+
+def test_unit_profile_rises_monotonically_from_rest_to_rest():
+    from planner.planning.polyline import unit_profile
+    from planner.trajopt.transcription import cubic_range, quadratic_range
+
+    for m in range(3, 65):
+        p, dp, ddp, u = unit_profile(m)
+        low, _ = quadratic_range(dp[:-1], ddp[:-1], u, 1.0 / m)
+        assert low.min() >= -1e-12
+        lo, hi = cubic_range(p[:-1], dp[:-1], ddp[:-1], u, 1.0 / m)
+        assert lo.min() >= -1e-12 and hi.max() <= 1 + 1e-12
+        assert p[-1] == 1.0 and dp[-1] == 0.0 and ddp[-1] == 0.0
+
+
+def test_polyline_motion_stays_on_its_edges():
+    from planner.planning.polyline import allocate, polyline_states
+    from planner.polynomial import KnotStates
+
+    rng = np.random.default_rng(3)
+    V = rng.uniform(-1, 1, (5, 3))
+    counts = allocate(V, 24)
+    Q, dQ, ddQ, U = polyline_states(V, counts)
+    motion = KnotStates(Q, dQ, ddQ, U, 1.0)
+    s = np.linspace(0, 1, 4001)
+    q = motion.sample(s)[0]
+    edges = np.repeat(np.arange(len(counts)), counts)
+    for k, x in zip(np.minimum((s * counts.sum()).astype(int), counts.sum() - 1), q, strict=True):
+        a, b = V[edges[k]], V[edges[k] + 1]
+        w = np.clip((x - a) @ (b - a) / ((b - a) @ (b - a)), 0, 1)
+        assert np.linalg.norm(a + w * (b - a) - x) < 1e-12
+
+
+def test_shortest_duration_reaches_one_limit_exactly():
+    from planner.planning.polyline import polyline_states
+    from planner.planning.timing import shortest_duration
+    from planner.trajopt.transcription import Layout, Solution
+
+    rng = np.random.default_rng(5)
+    V = rng.uniform(-1, 1, (4, 2))
+    counts = np.array([5, 7, 6])
+    states = polyline_states(V, counts)
+    layout = Layout(2, int(counts.sum()) + 1)
+    x = layout.stack(*states)
+    v, a, j = np.array([1.0, 2.0]), np.array([3.0, 1.5]), np.array([50.0, 40.0])
+    T = shortest_duration(layout, x, v_max=v, a_max=a, j_max=j, min_duration=1e-3)
+    ratios = Solution.from_normalized(layout, x, T).rate_ratios(v, a, j)
+    assert max(ratios.values()) <= 1.0 and max(ratios.values()) > 1 - 1e-7
+    faster = Solution.from_normalized(layout, x, T * (1 - 1e-6)).rate_ratios(v, a, j)
+    assert max(faster.values()) > 1.0
+    with pytest.raises(InfeasibleProblem):
+        shortest_duration(layout, x, min_duration=1e-3)
+
+
+def test_a_plate_thinner_than_the_screen_step_is_found_by_the_segment_proof():
+    from planner.collision.model import CollisionModel
+    from planner.planning.segments import Segments
+
+    arm = panda()
+    a = np.array([-0.6, -0.3, 0.0, -2.0, 0.0, 1.7, 0.8])
+    b = a.copy()
+    b[0] = 0.6
+    # a 2 mm plate in the hand's way, half-way
+    mid = arm.fk((a + b) / 2)
+    plate = Scene.from_table(
+        {"box": [{"name": "plate", "size": [0.002, 0.3, 0.3], "position": list(mid[:3, 3])}]}
+    )
+    seg = Segments(CollisionModel(arm, plate))
+    seg.resolution = 1.0  # the screen sees only the end: the proof must find the plate
+    assert not seg.free(a, b)
+    free = Segments(CollisionModel(arm, None))
+    assert free.free(a, b)
+
+
+def test_proven_segments_are_free_on_dense_resampling():
+    from planner.collision.model import CollisionModel
+    from planner.planning.segments import Segments
+
+    scene, start, _ = request("bookshelf_small", 2)
+    arm = panda()
+    seg = Segments(CollisionModel(arm, scene))
+    check = Independent(scene)
+    rng = np.random.default_rng(11)
+    proven = 0
+    for _ in range(12):
+        b = np.clip(start + rng.normal(0, 0.6, arm.n), arm.lower, arm.upper)
+        if seg.free(start, b):
+            proven += 1
+            assert not any(
+                check.closer_than(start + s * (b - start), seg.target) for s in np.linspace(0, 1, 1000)
+            )
+    assert proven >= 2
+
+
+# -- errors ----------------------------------------------------------------------------------------
+
+
+def test_each_error_class():
+    arm = panda()
+    scene, start, goal = request("box", 1)
+    hand = arm.fk(start)[:3, 3]
+    around = scene.with_object("block", Shape.box(0.3, 0.3, 0.3).placed(_at(hand)))
+    with pytest.raises(InfeasibleProblem, match="start configuration is in collision"):
+        pl.plan(arm, around, start, goal)
+    outside = goal.copy()
+    outside[3] = 1.0
+    with pytest.raises(InfeasibleProblem, match="outside the joint limits"):
+        pl.plan(arm, scene, start, outside)
+    far = np.eye(4)
+    far[:3, 3] = [3.0, 0.0, 0.5]
+    with pytest.raises(Unreachable, match="no inverse-kinematics solution"):
+        pl.plan(arm, scene, start, far)
+    target = arm.fk(goal)
+    boxed = scene.with_object("cover", Shape.box(0.4, 0.4, 0.4).placed(_at(target[:3, 3])))
+    with pytest.raises(Unreachable, match="in collision"):
+        pl.plan(arm, boxed, start, target)
+    shelf, s2, g2 = request("bookshelf_small", 2)
+    with pytest.raises(NotConverged, match="iteration budget"):
+        pl.plan(arm, shelf, s2, g2, max_iterations=1)
+    with pytest.raises(InfeasibleProblem, match="nothing sets the duration"):
+        pl.plan(arm, scene, start, goal, v_max=None)
+    for bad in ({"start": np.full(7, np.nan)}, {"goal": np.zeros(3)}, {"margin": -1.0}, {"seed": -2}):
+        kwargs = {"start": start, "goal": goal, **bad}
+        with pytest.raises(InvalidInput):
+            pl.plan(arm, scene, kwargs.pop("start"), kwargs.pop("goal"), **kwargs)
+
+
+def _at(p) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = p
+    return T
+
+
+# -- the command --------------------------------------------------------------------------------------
+
+
+def test_planner_plan_writes_the_trajectory_and_one_line(tmp_path, capsys):
+    from planner.cli import main
+
+    problem = Path(__file__).parent / "data" / "plan" / "box_0001.toml"
+    code = main(["plan", str(problem), "--out", str(tmp_path)])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert out.out.count("\n") == 1 and "box_0001: optimized" in out.out
+    traj = pl.Trajectory.load(tmp_path / "box_0001.npz")
+    assert traj.result.certificate["ok"] and np.max(np.diff(traj.t)) <= 0.01 + 1e-12
+    assert (tmp_path / "box_0001.csv").is_file()
+    bad = tmp_path / "bad.toml"
+    text = problem.read_text().replace('"../mbm/', f'"{problem.parent.parent}/mbm/')
+    bad.write_text(text.replace("[plan]", "[plan]\nmargins = 1"))
+    assert main(["plan", str(bad), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "plan.margins" in err
