@@ -132,7 +132,7 @@ class Independent:
 
 
 def verify(traj: pl.Trajectory, scene, *, dt: float = 0.002, every: int = 10) -> float:
-    """Resample at(t) every dt: 0 on a contact at any sample, else the least clearance of every ``every``-th."""
+    """Resample at(t) every dt: 0 on a contact at a sample, else the least clearance of each ``every``-th."""
     t = np.linspace(traj.t[0], traj.t[-1], int(np.ceil(traj.duration / dt)) + 1)
     check = Independent(scene)
     Q = traj.at(t)[0]

@@ -8,8 +8,8 @@ every point, not only at its vertices.
 
 * **extend** (tree T toward a target x): from T's nearest node q (Euclidean in the joints), the
   point q + min(1, ε / ‖x − q‖) (x − q) is added when its clearance bound is at least the
-  margin plus ``state_clearance`` and the segment from q is free; ``connect`` extends toward x
-  until it is reached or an extension fails.
+  margin plus ``state_clearance`` (or q's own, when q is tighter) and the segment from q is
+  free; ``connect`` extends toward x until it is reached or an extension fails.
 * **loop**: a direct segment start → goal is tried first, nearest goal first; then each
   iteration draws x uniformly in the joint limits, extends one tree toward it and connects the
   other to the new node, and the trees swap roles.
@@ -108,7 +108,8 @@ class _Search:
 
     ``lazy``: an edge is only screened (:meth:`Segments.screened`), and the path found is
     proven afterwards; else every edge is proven as it is added. Either way a new node's
-    clearance bound must be ≥ the segments' target plus ``state_clearance``.
+    clearance bound must be ≥ the segments' target plus ``state_clearance``, or at least its
+    parent's (a tree may grow out of a tight start or goal, never into a tighter place).
     """
 
     def __init__(self, segments: Segments, step: float, state_clearance: float, *, lazy: bool):
@@ -131,7 +132,7 @@ class _Search:
         if not seg.screened(q, new):
             return _TRAPPED, -1
         ell = seg.bounds(new)
-        if ell.size and float(ell.min()) < self.floor:
+        if ell.size and float(ell.min()) < min(self.floor, float(np.min(tree.L[i]))):
             return _TRAPPED, -1
         if not self.lazy and not seg.free(q, new, bounds_a=tree.L[i], screen=False):
             return _TRAPPED, -1
@@ -201,12 +202,42 @@ def seed_path(
         )
         raw, goal, iterations, nodes = found
         count += iterations
-        if all(segments.free(p, q, screen=False) for p, q in zip(raw[:-1], raw[1:], strict=True)):
-            vertices = shortcut(segments, raw, rng=rng, attempts=shortcuts)
+        proven = _proven(segments, raw)
+        if proven is not None:
+            vertices = shortcut(segments, proven, rng=rng, attempts=shortcuts)
             return SeedPath(vertices, goal, count, nodes, raw.shape[0], lazy)
     raise NotConverged(  # pragma: no cover - the proven search returns proven edges
         "the seed search found no proven-free path", status="unproven", solver="rrt-connect"
     )
+
+
+def _proven(segments: Segments, path: np.ndarray, *, depth: int = 3) -> np.ndarray | None:
+    """Return ``path`` with every edge proven free, edges that fail split at their middle.
+
+    An edge whose proof fails is halved (its midpoint must be screened free) and each half
+    proven, down to ``depth`` halvings; None when some edge cannot be proven so.
+    """
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        pieces = _prove(segments, a, b, depth)
+        if pieces is None:
+            return None
+        out += pieces
+    return np.array(out)
+
+
+def _prove(segments: Segments, a: np.ndarray, b: np.ndarray, depth: int) -> list[np.ndarray] | None:
+    """Return the vertices after a of a proven a → b (b last), halving where the proof fails; or None."""
+    if segments.free(a, b, screen=False):
+        return [b]
+    if depth == 0:
+        return None
+    m = 0.5 * (a + b)
+    if not segments.screened(a, m):
+        return None
+    first = _prove(segments, a, m, depth - 1)
+    second = None if first is None else _prove(segments, m, b, depth - 1)
+    return None if first is None or second is None else first + second
 
 
 def _rrt_connect(search: _Search, start, start_bounds, goals, goal_bounds, rng, budget: int, deadline):
