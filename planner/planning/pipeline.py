@@ -61,6 +61,8 @@ _MAX_INTERVALS = 40
 #: [m] The seed's edges are proven this far above the margin (or half the way to the start's
 #: and goal's clearance when that is less), so that the certificate of its motion has room.
 _EDGE_CLEARANCE = 0.001
+#: [m] The lazy search screens its edges with the margin this far above the edges' target.
+_SCREEN_CLEARANCE = 0.002
 
 
 def _rates(value, arm: Arm, name: str, *, cap: float = 1e4):
@@ -304,6 +306,7 @@ def plan(
         max_iterations=max_iterations,
         shortcuts=shortcuts,
         deadline=clock + time_limit,
+        screen=_model(arm, model.scene, segments.target + _SCREEN_CLEARANCE),
     )
     q_goal = goals[path.goal]
     seed_time = time.perf_counter() - tick

@@ -98,11 +98,16 @@ class Segments:
         """Return r (E,) [m]: the most any point of each pair moves along a → b (module docstring)."""
         return self.weights @ np.abs(b - a)
 
-    def screened(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """Return False when some screen point of a → b, b included, is in collision (exact check)."""
+    def screened(self, a: np.ndarray, b: np.ndarray, *, model=None) -> bool:
+        """Return False when some screen point of a → b, b included, is in collision (exact check).
+
+        ``model``: the collision model asked (default the segments' own; e.g. one with a larger
+        margin, so that what the screen passes is likely to be proven).
+        """
         count = max(1, int(np.ceil(float(np.max(np.abs(b - a))) / self.resolution)))
         s = np.linspace(0.0, 1.0, count + 1)[1:, None]
-        return not bool(np.any(self.model.in_collision_batch(a + s * (b - a))))
+        model = self.model if model is None else model
+        return not bool(np.any(model.in_collision_batch(a + s * (b - a))))
 
     def free(
         self, a: np.ndarray, b: np.ndarray, *, bounds_a: np.ndarray | None = None, screen: bool = True
