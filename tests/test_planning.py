@@ -394,3 +394,30 @@ def test_planner_plan_writes_the_trajectory_and_one_line(tmp_path, capsys):
     assert main(["plan", str(bad), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "plan.margins" in err
+
+
+# -- the whole MotionBenchMaker set (slow) ----------------------------------------------------------
+
+SCENARIOS = [p.name[: -len("_panda")] for p in sorted(PROBLEMS.iterdir()) if p.is_dir()]
+
+
+@pytest.mark.slow
+def test_the_140_mbm_problems_are_solved_and_verified_independently():
+    """≥ 98 % planned; every returned motion is free on the meshes at 5 ms samples and within limits."""
+    arm = panda()
+    solved, failures = 0, []
+    for scenario in SCENARIOS:
+        for index in range(1, 21):
+            scene, start, goal = request(scenario, index)
+            try:
+                traj = pl.plan(arm, scene, start, goal, a_max=A_MAX)
+            except pl.PlannerError as exc:
+                failures.append(f"{scenario} {index}: {type(exc).__name__}: {exc}")
+                continue
+            assert verify(traj, scene, dt=0.005, every=20) > 0.0, (scenario, index)
+            p = traj.polynomial
+            v = np.maximum(*(np.abs(x) for x in p.ranges(1))).max(axis=0)
+            a = np.maximum(*(np.abs(x) for x in p.ranges(2))).max(axis=0)
+            assert np.all(v <= arm.v_max) and np.all(a <= A_MAX), (scenario, index)
+            solved += 1
+    assert solved >= 0.98 * 20 * len(SCENARIOS), failures
