@@ -7,7 +7,8 @@ pair bounds, not a resolution), and so is every shortcut, so the returned polyli
 every point, not only at its vertices.
 
 * **extend** (tree T toward a target x): from T's nearest node q (Euclidean in the joints), the
-  point q + min(1, ε / ‖x − q‖) (x − q) is added when its clearance bound is at least the
+  point q + min(1, ε / ‖x − q‖) (x − q) — or, where the screen meets an obstacle on the way,
+  half of the part before it — is added when its clearance bound is at least the
   margin plus ``state_clearance`` (or q's own, when q is tighter) and the segment from q is
   free; ``connect`` extends toward x until it is reached or an extension fails.
 * **loop**: a direct segment start → goal is tried first, nearest goal first; then each
@@ -133,8 +134,11 @@ class _Search:
         new = x.copy() if reached else q + (self.step / dist) * d
         seg = self.segments
         wide = float(np.min(tree.L[i])) >= self.screen_margin
-        if not seg.screened(q, new, model=self.screen if wide else None):
-            return _TRAPPED, -1
+        s = seg.reach(q, new, model=self.screen if wide else None)
+        if s < 1.0:  # blocked: keep what the screen passed, half of it when the step is long
+            if s == 0.0:
+                return _TRAPPED, -1
+            new, reached = q + 0.5 * s * (new - q), False
         ell = seg.bounds(new)
         if ell.size and float(ell.min()) < min(self.floor, float(np.min(tree.L[i]))):
             return _TRAPPED, -1

@@ -104,10 +104,21 @@ class Segments:
         ``model``: the collision model asked (default the segments' own; e.g. one with a larger
         margin, so that what the screen passes is likely to be proven).
         """
+        return self.reach(a, b, model=model) == 1.0
+
+    def reach(self, a: np.ndarray, b: np.ndarray, *, model=None) -> float:
+        """Return the largest screen point s ∈ {0, …, 1} of a → b before the first one in collision.
+
+        1.0 when every screen point (b included) is free; 0.0 when the first is not.
+        """
         count = max(1, int(np.ceil(float(np.max(np.abs(b - a))) / self.resolution)))
-        s = np.linspace(0.0, 1.0, count + 1)[1:, None]
+        s = np.linspace(0.0, 1.0, count + 1)[1:]
         model = self.model if model is None else model
-        return not bool(np.any(model.in_collision_batch(a + s * (b - a))))
+        hit = model.in_collision_batch(a + s[:, None] * (b - a))
+        if not np.any(hit):
+            return 1.0
+        k = int(np.argmax(hit))
+        return 0.0 if k == 0 else float(s[k - 1])
 
     def free(
         self, a: np.ndarray, b: np.ndarray, *, bounds_a: np.ndarray | None = None, screen: bool = True
