@@ -220,6 +220,18 @@ def test_pose_goal_comes_from_the_closed_form_intervals():
     assert verify(traj, scene, dt=0.005) > 0.0
 
 
+def test_pose_goal_from_numeric_ik_where_there_is_no_closed_form(monkeypatch):
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module("planner.ik.analytic"), "closed_form_of", lambda arm: None)
+    scene, start, goal = request("box", 2)
+    arm = panda()
+    T = arm.fk(goal)
+    traj = pl.plan(arm, scene, start, T, a_max=A_MAX)
+    assert traj.result.goal_source == "numeric"
+    np.testing.assert_allclose(arm.fk(traj.q[-1]), T, atol=1e-9)
+
+
 def test_the_fallback_is_the_certified_seed_motion(monkeypatch):
     from planner.planning import optimize
 
