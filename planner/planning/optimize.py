@@ -1,4 +1,4 @@
-"""Minimum joint jerk with clearance rows: a sequential QP on DAQP (trust region, ℓ1 merit).
+"""Minimum joint jerk with clearance rows: a feasible sequential QP on DAQP with a trust region.
 
 The transcription of :mod:`planner.trajopt.transcription` on normalized time s ∈ [0, 1]
 (K uniform knots, h = 1 / (K − 1), a constant jerk u_k per interval), condensed onto the jerks
@@ -24,18 +24,19 @@ geometric, the optimum for one duration is the optimum for all (time scaling, se
 :mod:`planner.planning.timing`).
 
 Each iteration linearizes the rows of the near pairs (d < b + ``activation``, at most
-``per_pair`` proxy pairs per exact pair and sample) at the current U and solves
+``per_pair`` proxy pairs per exact pair and sample, plus the rows a rejected step violated) at
+the current U and solves
 
-    minimize    h ‖U‖² / c_0 + μ Σ σ_r          over U and σ ≥ 0
+    minimize    h ‖U‖²
     subject to  the equalities and limit rows (exact: they are linear),
-                J_p(q̄_m) φ_mᵀ U + σ_r ≥ b_{m,p} − d_p(q̄_m) + J_p(q̄_m) (q̄_m − q_0),
-                |q_k − q̄_k| ≤ Δ at every knot (the trust region),
+                J_p(q̄_m) φ_mᵀ U ≥ b_{m,p} + lift − d_p(q̄_m) + J_p(q̄_m) (q̄_m − q_0),
+                |q_m − q̄_m| ≤ Δ at every sample (the trust region),
 
-(c_0 the seed's cost, so the scaled cost starts at 1, and μ per metre of violation); the step
-is kept when the ℓ1 merit h ‖U‖² / c_0 + μ Σ max(0, b − d) evaluated at the new point (every
-pair, every sample) falls by at least a tenth of what the QP predicted, and Δ grows or shrinks
-with that ratio. It stops when the predicted decrease is below ``tol`` with every row met to
-``feasibility_tol``; μ grows tenfold (at most ``penalty_rounds`` times) while rows stay violated.
+a row the current point violates asking only half the way back. From a feasible seed every
+QP is feasible (the current point satisfies it), and the iterates stay feasible: a step is
+kept when every sample row holds to ``feasibility_tol`` with the true distances; Δ doubles
+when the model held at its edge and shrinks when it did not. It stops when the QP's decrease
+is below ``tol`` of the cost.
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ class OptimizeResult:
     ``U`` (N, n) normalized jerks; ``status`` "converged", "max_iterations" or
     "trust_region" (the step shrank below its floor); ``iterations`` QPs solved; ``cost`` the
     normalized cost h Σ ‖u_k‖²; ``violation`` [m] the largest max(0, b − d) over every sample
-    row; ``rows`` the linearized clearance rows of the last QP.
+    row.
     """
 
     U: np.ndarray
@@ -79,7 +80,6 @@ class OptimizeResult:
     iterations: int
     cost: float
     violation: float
-    rows: int
 
 
 class ClearanceQP:
@@ -288,11 +288,10 @@ class ClearanceQP:
         Qs, d, J = self.distances(U)
         forced = np.zeros(d.shape, dtype=bool)
         worst = float(self.violation(d).max(initial=0.0))
-        it, status, rows = 0, "max_iterations", 0
+        it, status = 0, "max_iterations"
         while it < max_iterations:
             it += 1
             m_idx, p_idx = self._active(d, forced)
-            rows = int(m_idx.size)
             U_new = self._qp(U, Qs, d, J, m_idx, p_idx, radius, scale, jerk, 0.5 * feasibility_tol)
             if U_new is None:
                 radius *= 0.25
@@ -324,7 +323,7 @@ class ClearanceQP:
                 if radius < min_radius:
                     status = "trust_region"
                     break
-        return OptimizeResult(U, status, it, self.cost(U), worst, rows)
+        return OptimizeResult(U, status, it, self.cost(U), worst)
 
 
 #: What DAQP reads as an infinite bound.

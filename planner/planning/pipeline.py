@@ -40,9 +40,9 @@ from planner._checks import (
     check_positive,
     check_samples,
 )
-from planner.errors import InvalidInput, NotConverged, PlannerError
+from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, PlannerError
 from planner.planning.goals import check_endpoint, goal_configurations
-from planner.planning.optimize import ClearanceQP
+from planner.planning.optimize import ClearanceQP, sample_basis
 from planner.planning.polyline import allocate, polyline_states
 from planner.planning.seed import seed_path
 from planner.planning.segments import Segments
@@ -101,10 +101,10 @@ def _model(arm: Arm, scene, margin: float):
 
 
 class _Attempt:
-    """A timed, limit-checked, certified candidate motion (or why it is not one)."""
+    """A timed, limit-checked, certified motion and its certificate."""
 
-    def __init__(self, sol: Solution, certificate, certify_time: float):
-        self.sol, self.certificate, self.certify_time = sol, certificate, certify_time
+    def __init__(self, sol: Solution, certificate):
+        self.sol, self.certificate = sol, certificate
 
 
 def _solution(layout: Layout, states, rates: dict, arm: Arm, q0, q_goal) -> Solution:
@@ -273,8 +273,6 @@ def plan(
     if not isinstance(optimize, bool):
         raise InvalidInput(f"optimize: expected True or False, got {optimize!r}")
     if all(r is None for r in rates.values()):
-        from planner.errors import InfeasibleProblem
-
         raise InfeasibleProblem(
             "no velocity, acceleration or jerk limit is given, so nothing sets the duration: give "
             "v_max (or an arm whose URDF has velocity limits), a_max or j_max",
@@ -351,7 +349,7 @@ def plan(
                 status="uncertified",
                 solver="sqp-daqp",
             )
-        chosen = _Attempt(seed_sol, cert, spent)
+        chosen = _Attempt(seed_sol, cert)
     sol, cert = chosen.sol, chosen.certificate
     lower, upper = checked_limits(arm, q0, q_goal)
     ratios = sol.rate_ratios(rates["v_max"], rates["a_max"], rates["j_max"])
@@ -432,20 +430,14 @@ def _optimized(model, arm, layout, q0, q_goal, seed_states, rates, *, clearance,
         cert, spent = _certified(model, arm, sol, tol)
         certify_time += spent
         if cert.ok:
-            return _Attempt(sol, cert, spent), "", iterations, round_, certify_time
+            return _Attempt(sol, cert), "", iterations, round_, certify_time
         reason = f"the optimized motion's certificate failed after {round_} cuts: {cert.reason}"
         if round_ == cuts:
             break
         s_fail = float(cert.t_fail) / sol.duration
         width = 0.5 / (K - 1)
         s_new = np.clip(s_fail + width * np.linspace(-1.0, 1.0, 5), 1e-6, 1.0 - 1e-6)
-        seed_q = q0 + _basis(K, s_new) @ U_seed
+        seed_q = q0 + sample_basis(K, s_new) @ U_seed
         d_new = np.stack([model.signed_distances(np.ascontiguousarray(q))[0] for q in seed_q])
         qp.add_samples(s_new, d_new, raise_by=0.002 * (round_ + 1))
     return None, reason, iterations, cuts, certify_time
-
-
-def _basis(K: int, s: np.ndarray) -> np.ndarray:
-    from planner.planning.optimize import sample_basis
-
-    return sample_basis(K, s)
