@@ -128,6 +128,7 @@ class ClearanceQP:
         self.s = s[1:]  # s = 0 is the fixed start
         self.Phi = sample_basis(knots, self.s)
         self.floor: np.ndarray | None = None  # (M, P) b from the seed
+        self._cand: np.ndarray | None = None
         pair_of = np.array([p.pair for p in model.proxy_pairs], dtype=np.int64)
         self.pair_of = pair_of
         self._static_rows(arm)
@@ -168,14 +169,37 @@ class ClearanceQP:
         return self.q0 + self.Phi @ U
 
     def distances(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return (q (M, n), d (M, P), J (M, P, n)): the proxy distances at the samples."""
+        """Return (q (M, n), d (M, C), J (M, C, n)): the proxy distances at the samples.
+
+        Of the candidate pairs C (:meth:`_select`; all P pairs outside :meth:`solve`).
+        """
         Qs = self.positions(U)
-        out = [self.model.signed_distances(np.ascontiguousarray(q)) for q in Qs]
+        pairs = self._cand
+        out = [self.model.signed_distances(np.ascontiguousarray(q), pairs=pairs) for q in Qs]
         return Qs, np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
+
+    def _select(self, cand: np.ndarray | None) -> None:
+        """Restrict the evaluations to the proxy pairs ``cand`` (None: all of them)."""
+        assert self.floor is not None
+        self._cand = None if cand is None else np.ascontiguousarray(cand, dtype=np.int64)
+        self._F = self.floor if cand is None else self.floor[:, cand]
+        self._pairs = self.pair_of if cand is None else self.pair_of[cand]
+
+    def _candidates(self, U: np.ndarray):
+        """Evaluate every pair at U, keep those within :data:`_CANDIDATE` of their bound somewhere.
+
+        Returns (q, d, J) of the kept pairs (the evaluations then ask only them).
+        """
+        self._select(None)
+        Qs, d, J = self.distances(U)
+        keep = np.flatnonzero(np.min(d - self.floor, axis=0) < _CANDIDATE)
+        self._select(keep)
+        return Qs, d[:, keep], J[:, keep]
 
     def required(self, d_seed: np.ndarray) -> None:
         """Set the required clearance b (M, P) = min(c, d_seed − slack) from the seed's distances."""
         self.floor = np.minimum(self.clearance, d_seed - self.slack)
+        self._select(None)
 
     def add_samples(self, s_new: np.ndarray, d_seed_new: np.ndarray, *, raise_by: float) -> None:
         """Add samples s_new (normalized times) with their required clearance, raised by ``raise_by``."""
@@ -184,15 +208,15 @@ class ClearanceQP:
         self.Phi = np.vstack([self.Phi, sample_basis(self.K, s_new)])
         extra = np.minimum(self.clearance, d_seed_new - self.slack) + raise_by
         self.floor = np.vstack([self.floor, np.minimum(extra, self.clearance)])
+        self._select(None)
 
     def cost(self, U: np.ndarray) -> float:
         """Return h Σ ‖u_k‖² (the normalized joint squared jerk)."""
         return float(self.h * np.sum(U * U))
 
     def violation(self, d: np.ndarray) -> np.ndarray:
-        """Return max(0, b − d) (M, P)."""
-        assert self.floor is not None
-        return np.maximum(0.0, self.floor - d)
+        """Return max(0, b − d) (M, C) of the candidate pairs."""
+        return np.maximum(0.0, self._F - d)
 
     # -- one QP ---------------------------------------------------------------------------
     def _active(self, d: np.ndarray, forced: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -201,11 +225,10 @@ class ClearanceQP:
         The near pairs (d < b + activation), at most ``per_pair`` per exact pair and sample (the
         nearest), and every (sample, pair) in ``forced`` (M, P) (rows a rejected step violated).
         """
-        assert self.floor is not None
-        gap = d - self.floor
+        gap = d - self._F
         m_idx, p_idx = np.nonzero((gap < self.activation) & ~forced)
         if m_idx.size and self.per_pair > 0:
-            key = m_idx * (int(self.pair_of.max()) + 1) + self.pair_of[p_idx]
+            key = m_idx * (int(self._pairs.max()) + 1) + self._pairs[p_idx]
             order = np.lexsort((gap[m_idx, p_idx], key))
             key, m_idx, p_idx = key[order], m_idx[order], p_idx[order]
             first = np.r_[0, np.flatnonzero(np.diff(key)) + 1]
@@ -235,7 +258,7 @@ class ClearanceQP:
         rows_c = (self.Phi[m_idx][:, :, None] * J[m_idx, p_idx][:, None, :]).reshape(R, nu)
         Jr = J[m_idx, p_idx]
         now_c = np.einsum("rj,rj->r", Jr, Qs[m_idx] - self.q0)
-        rhs_c = self.floor[m_idx, p_idx] + lift - d[m_idx, p_idx] + now_c
+        rhs_c = self._F[m_idx, p_idx] + lift - d[m_idx, p_idx] + now_c
         rhs_c = np.where(rhs_c > now_c, now_c + 0.5 * (rhs_c - now_c), rhs_c)
         A_s = self._joint_rows(self.Phi)  # every sample's position, joint-major
         now = (Qs - self.q0).T.ravel()
@@ -285,12 +308,15 @@ class ClearanceQP:
         U = np.array(U0, dtype=float)
         scale = max(self.cost(U), 1e-12)
         jerk = 1.0 / float(np.linalg.norm(self.Phi, axis=1).max())
-        Qs, d, J = self.distances(U)
+        Qs, d, J = self._candidates(U)
         forced = np.zeros(d.shape, dtype=bool)
         worst = float(self.violation(d).max(initial=0.0))
-        it, status = 0, "max_iterations"
+        it, status, moved = 0, "max_iterations", 0.0
         while it < max_iterations:
             it += 1
+            if moved > _REFRESH:  # far from where the candidates were chosen: choose again
+                Qs, d, J = self._candidates(U)
+                forced, moved = np.zeros(d.shape, dtype=bool), 0.0
             m_idx, p_idx = self._active(d, forced)
             U_new = self._qp(U, Qs, d, J, m_idx, p_idx, radius, scale, jerk, 0.5 * feasibility_tol)
             if U_new is None:
@@ -301,6 +327,9 @@ class ClearanceQP:
                 continue
             cost, cost_new = self.cost(U), self.cost(U_new)
             if worst <= feasibility_tol and cost - cost_new <= tol * cost:
+                if moved > 0.0:  # check every pair before stopping
+                    moved = np.inf
+                    continue
                 status = "converged"
                 break
             Qs_new, d_new, J_new = self.distances(U_new)
@@ -313,6 +342,7 @@ class ClearanceQP:
                 kept = worst_new < worst
             if kept:
                 U, Qs, d, J, worst = U_new, Qs_new, d_new, J_new, worst_new
+                moved += step
                 if step > 0.9 * radius and worst_new <= 0.25 * feasibility_tol:
                     radius = min(2.0 * radius, 2.0)  # the model held at the edge of the region
                 elif worst_new > 0.5 * feasibility_tol:
@@ -323,11 +353,23 @@ class ClearanceQP:
                 if radius < min_radius:
                     status = "trust_region"
                     break
+        Qs, d, J = self._candidates(U)
+        worst = float(self.violation(d).max(initial=0.0))
+        self._select(None)
         return OptimizeResult(U, status, it, self.cost(U), worst)
 
 
 #: What DAQP reads as an infinite bound.
 _INF = 1e30
+
+#: [m] The pairs evaluated during a solve: those within this of their bound at some sample
+#: when they were chosen (every pair is evaluated again after :data:`_REFRESH` of motion, and
+#: before the solve stops).
+_CANDIDATE = 0.2
+
+#: [rad] Motion of the samples (the sum of the kept steps' largest) after which the candidate
+#: pairs are chosen again.
+_REFRESH = 0.3
 
 #: [rad] Bézier rows within 2 Δ + this of a limit are kept in the QP.
 _BEZIER_NEAR = 0.05
