@@ -8,9 +8,9 @@ every point, not only at its vertices.
 
 * **extend** (tree T toward a target x): from T's nearest node q (Euclidean in the joints), the
   point q + min(1, ε / ‖x − q‖) (x − q) — or, where the screen meets an obstacle on the way,
-  half of the part before it — is added when its clearance bound is at least the
-  margin plus ``state_clearance`` (or q's own, when q is tighter) and the segment from q is
-  free; ``connect`` extends toward x until it is reached or an extension fails.
+  half of the part before it — is added when its clearance bound is at least the margin plus
+  ``state_clearance`` (or keeps half of q's excess, when q is tighter) and the segment from q
+  is free; ``connect`` extends toward x until it is reached or an extension fails.
 * **loop**: a direct segment start → goal is tried first, nearest goal first; then each
   iteration draws x uniformly in the joint limits, extends one tree toward it and connects the
   other to the new node, and the trees swap roles.
@@ -118,6 +118,7 @@ class _Search:
         self.segments = segments
         self.step = step
         self.floor = segments.target + state_clearance
+        self.target = segments.target
         self.lazy = lazy
         self.screen = screen
         self.screen_margin = np.inf if screen is None else float(screen.margin)
@@ -140,7 +141,8 @@ class _Search:
                 return _TRAPPED, -1
             new, reached = q + 0.5 * s * (new - q), False
         ell = seg.bounds(new)
-        if ell.size and float(ell.min()) < min(self.floor, float(np.min(tree.L[i]))):
+        tight = self.target + 0.5 * (float(np.min(tree.L[i])) - self.target)
+        if ell.size and float(ell.min()) < min(self.floor, tight):
             return _TRAPPED, -1
         if not self.lazy and not seg.free(q, new, bounds_a=tree.L[i], screen=False):
             return _TRAPPED, -1
