@@ -202,8 +202,9 @@ def test_geometry_is_lazy_kept_and_survives_pickling_and_with_limits(tmp_path):
         arm.geometry = None
     again = pickle.loads(pickle.dumps(arm))
     assert [b.name for b in again.geometry.bodies] == [b.name for b in g.bodies]
-    # an arm without collision elements has none, and works as before
-    plain = pl.robots.hoap2()
+    # an arm without collision elements has none, and works as before (the built-in arms have
+    # capsules: their model alone has none)
+    plain = pl.robots.Arm(pl.robots.hoap2().model, "hand")
     assert plain.geometry is None
 
 

@@ -45,6 +45,7 @@ from planner.kinematics.dh import DHTable
 if TYPE_CHECKING:
     from planner.collision.bodies import ArmGeometry
     from planner.collision.geometry import GeometrySource
+    from planner.robots.capsules import CapsuleGeometry
 
 __all__ = ["Arm", "JointAxis"]
 
@@ -106,10 +107,11 @@ class Arm:
         (:func:`planner.robots.from_urdf` passes them). None: the arm states none. The
         controllers, the optimizer and the retiming use them as their default velocity
         bound.
-    geometry : ArmGeometry or GeometrySource, optional
+    geometry : ArmGeometry, GeometrySource or CapsuleGeometry, optional
         The arm's collision geometry, or where to read it on first use of
         :attr:`geometry` (:func:`planner.robots.from_urdf` passes a
-        :class:`~planner.collision.geometry.GeometrySource`). None: the arm has none.
+        :class:`~planner.collision.geometry.GeometrySource`, the built-in arms a
+        :class:`~planner.robots.capsules.CapsuleGeometry`). None: the arm has none.
 
     Attributes
     ----------
@@ -133,7 +135,7 @@ class Arm:
         name: str = "arm",
         dh: DHTable | None = None,
         v_max=None,
-        geometry: ArmGeometry | GeometrySource | None = None,
+        geometry: ArmGeometry | GeometrySource | CapsuleGeometry | None = None,
     ):
         if not isinstance(model, pin.Model):
             raise InvalidInput(f"model: expected a pinocchio.Model, got a {type(model).__name__}")
@@ -308,12 +310,14 @@ def _geometry_argument(geometry, n: int):
     """Check the ``geometry`` argument: None, an ArmGeometry on joints 0 … n, or a source to load."""
     from planner.collision.bodies import ArmGeometry
     from planner.collision.geometry import GeometrySource
+    from planner.robots.capsules import CapsuleGeometry
 
-    if geometry is None or isinstance(geometry, GeometrySource):
+    if geometry is None or isinstance(geometry, (GeometrySource, CapsuleGeometry)):
         return geometry
     if not isinstance(geometry, ArmGeometry):
         raise InvalidInput(
-            f"geometry: expected an ArmGeometry, a GeometrySource or None, got a {type(geometry).__name__}"
+            "geometry: expected an ArmGeometry, a GeometrySource, a CapsuleGeometry or None, "
+            f"got a {type(geometry).__name__}"
         )
     bad = [b.name for b in geometry.bodies if b.joint > n]
     if bad:

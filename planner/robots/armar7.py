@@ -1,12 +1,37 @@
-"""The 7-DOF arm of ARMAR (Asfour & Dillmann, Table I), standard DH (eq. 1)."""
+"""The 7-DOF arm of ARMAR (Asfour & Dillmann, Table I), standard DH (eq. 1), and its capsule bodies.
+
+Collision geometry (:func:`armar7_bodies`; the paper gives none, so these are plausible
+humanoid sizes scaled by the link lengths, see ``docs/collision.md``). The base frame has x
+forward, z up along the θ1 axis, +y towards the body's midline (the arm's side is −y, as in the
+human-like posture's azimuth χ). In each joint frame (DH frame i − 1 turned by θ_i):
+
+=========  =====  ======================================  ==================
+body       joint  capsule axis [m]                        radius [m]
+=========  =====  ======================================  ==================
+torso      0      x = 0, y = y_t, z from −1.5 l_u to −r_t  r_t = 0.45 l_u
+shoulder   1      (0, 0, 0) → (l_s, 0, 0): O to S          r_s = 0.2 l_u
+upper_arm  3      (0, 0, 0) → (0, 0, l_u): S to elbow      r_u = l_u / 6
+forearm    5      (0, 0, 0) → (0, 0, l_f): elbow to wrist  r_f = l_f / 7
+hand       7      (0, 0, 0) → (l_h − r_h, 0, 0)            r_h = 0.3 l_h
+=========  =====  ======================================  ==================
+
+with the torso's side y_t − r_t = l_s + r_s + l_u / 30, just beyond the circle the shoulder
+sweeps about the θ1 axis (at the defaults: a torso 27 cm across whose side is 17 cm from the
+axis, its top at the shoulder's height). Never checked: the pairs joined by a joint (shoulder –
+upper arm, upper arm – forearm, forearm – hand, whose capsules overlap at the joint) and torso –
+shoulder (the shoulder stays within l_s + r_s of the θ1 axis and |z| ≤ r_s: it cannot reach the
+torso at any θ1).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 from planner._checks import MAX_LENGTH, MIN_LENGTH, check_positive
+from planner.collision.bodies import Body
 from planner.kinematics.dh import DHTable
 from planner.robots.arm import Arm
+from planner.robots.capsules import CapsuleGeometry, capsule_between
 from planner.robots.chains import model_from_dh
 
 ARMAR_JOINTS = ["theta1", "theta2", "theta3", "theta4", "theta5", "theta6", "theta7"]
@@ -59,4 +84,22 @@ def armar7(*, l_s: float = 0.10, l_u: float = 0.30, l_f: float = 0.28, l_h: floa
     (docs/errata.md#asfour-dillmann-link-lengths). ``arm.dh`` keeps the table for the closed-form IK.
     """
     table = armar7_dh(l_s=l_s, l_u=l_u, l_f=l_f, l_h=l_h)
-    return Arm(model_from_dh(table, names=ARMAR_JOINTS, tip="tcp"), "tcp", name="armar7", dh=table)
+    geometry = CapsuleGeometry(armar7_bodies, tuple(sorted(table.lengths.items())), name="armar7")
+    model = model_from_dh(table, names=ARMAR_JOINTS, tip="tcp")
+    return Arm(model, "tcp", name="armar7", dh=table, geometry=geometry)
+
+
+def armar7_bodies(*, l_s: float, l_u: float, l_f: float, l_h: float) -> tuple[tuple[Body, ...], list]:
+    """Return the ARMAR arm's capsule bodies and its never-checked pairs (module table) [m]."""
+    r_t, r_s, r_u, r_f, r_h = 0.45 * l_u, 0.2 * l_u, l_u / 6.0, l_f / 7.0, 0.3 * l_h
+    y_t = l_s + r_s + l_u / 30.0 + r_t
+    hand = l_h - r_h  # the hand's capsule ends at the TCP
+    bodies = (
+        Body("torso", 0, (capsule_between((0.0, y_t, -1.5 * l_u), (0.0, y_t, -r_t), r_t, name="torso"),)),
+        Body("shoulder", 1, (capsule_between((0.0, 0.0, 0.0), (l_s, 0.0, 0.0), r_s, name="shoulder"),)),
+        Body("upper_arm", 3, (capsule_between((0.0, 0.0, 0.0), (0.0, 0.0, l_u), r_u, name="upper_arm"),)),
+        Body("forearm", 5, (capsule_between((0.0, 0.0, 0.0), (0.0, 0.0, l_f), r_f, name="forearm"),)),
+        Body("hand", 7, (capsule_between((0.0, 0.0, 0.0), (hand, 0.0, 0.0), r_h, name="hand"),)),
+    )
+    joined = [("shoulder", "upper_arm"), ("upper_arm", "forearm"), ("forearm", "hand")]
+    return bodies, [("torso", "shoulder"), *joined]

@@ -11,6 +11,23 @@ are **approximate**, chosen for a 50 cm humanoid:
   forearm inwards), EB about −y (positive flexes the elbow forwards);
 * upper arm ``l_u`` = 0.10 m, forearm to hand ``l_f`` = 0.13 m;
 * limits (degrees): SFE −90…150, SAA −5…95, SHR −90…90, EB 0…115.
+
+Collision geometry (:func:`hoap2_bodies`, plausible sizes scaled by ``l_u``, ``l_f``; see
+``docs/collision.md``), capsules in the joint frames (which keep the base orientation at q = 0):
+
+=========  =====  ===========================================  ================
+body       joint  capsule axis [m]                             radius [m]
+=========  =====  ===========================================  ================
+torso      0      x = 0, y = y_t, z from −2.2 l_u to −0.6 l_u  r_t = 0.5 l_u
+upper_arm  3      (0, 0, 0) → (0, 0, −l_u): shoulder to elbow  r_u = 0.25 l_u
+forearm    4      (0, 0, 0) → (0, 0, −(l_f − r_f)): to the hand  r_f = 0.17 l_f
+=========  =====  ===========================================  ================
+
+with the torso's side y_t − r_t = 0.5 l_u from the shoulder (at the defaults a torso 10 cm
+across centred 10 cm towards the midline, its top 1 cm below the shoulder). Never checked:
+upper arm – forearm (joined at the elbow, where their capsules overlap). The torso is checked
+against both links: the arm hanging at SAA = −5° clears it by about 1 cm, and a forearm turned
+across the chest (SHR and EB flexed) meets it.
 """
 
 from __future__ import annotations
@@ -18,8 +35,10 @@ from __future__ import annotations
 import numpy as np
 
 from planner._checks import MAX_LENGTH, MIN_LENGTH, as_limits, check_positive
+from planner.collision.bodies import Body
 from planner.errors import InvalidInput
 from planner.robots.arm import Arm
+from planner.robots.capsules import CapsuleGeometry, capsule_between
 from planner.robots.chains import model_from_axes
 
 HOAP2_JOINTS = ["SFE", "SAA", "SHR", "EB"]
@@ -50,4 +69,18 @@ def hoap2(
         ("EB", np.array([0.0, 0.0, -l_u]), np.array([0.0, -1.0, 0.0])),
     ]
     model = model_from_axes(joints, lower, upper, tip_offset=np.array([0.0, 0.0, -l_f]))
-    return Arm(model, "hand", name="hoap2")
+    geometry = CapsuleGeometry(hoap2_bodies, (("l_f", l_f), ("l_u", l_u)), name="hoap2")
+    return Arm(model, "hand", name="hoap2", geometry=geometry)
+
+
+def hoap2_bodies(*, l_u: float, l_f: float) -> tuple[tuple[Body, ...], list]:
+    """Return the HOAP-2 arm's capsule bodies and its never-checked pairs (module table) [m]."""
+    r_t, r_u, r_f = 0.5 * l_u, 0.25 * l_u, 0.17 * l_f
+    y_t = 0.5 * l_u + r_t
+    torso = capsule_between((0.0, y_t, -2.2 * l_u), (0.0, y_t, -0.6 * l_u), r_t, name="torso")
+    bodies = (
+        Body("torso", 0, (torso,)),
+        Body("upper_arm", 3, (capsule_between((0.0, 0.0, 0.0), (0.0, 0.0, -l_u), r_u, name="upper_arm"),)),
+        Body("forearm", 4, (capsule_between((0.0, 0.0, 0.0), (0.0, 0.0, r_f - l_f), r_f, name="forearm"),)),
+    )
+    return bodies, [("upper_arm", "forearm")]

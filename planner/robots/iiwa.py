@@ -25,13 +25,31 @@ in circulation differ from them: rtb-data's ``lbr_iiwa_14_r820.urdf`` puts axes 
 0.436 mm off axis 1, so its axes 1–3 do not meet and it is not exactly an SRS arm
 (:func:`planner.ik.analytic` gives it :class:`planner.ik.near.NearIK`, the nearest SRS arm's
 closed form polished on it); :func:`iiwa14` is that URDF without the offset.
+
+Collision geometry (:func:`iiwa_bodies`; approximate, not KUKA's meshes): capsules along the
+links in the joint frames, radii from the data sheets' link diameters:
+
+=========  =====  ==================================================  ==========
+body       joint  capsule axis [m]                                    radius [m]
+=========  =====  ==================================================  ==========
+base       0      (0, 0, 0.1) → (0, 0, d_bs − 0.1): the column         0.09
+upper_arm  3      (0, 0, 0) → (0, 0, d_se): shoulder S to elbow        0.07
+forearm    5      (0, 0, 0) → (0, 0, d_ew): elbow to wrist W           0.065
+flange     7      (0, 0, 0) → (0, 0, d_wf − 0.05): wrist to flange     0.05
+=========  =====  ==================================================  ==========
+
+The column starts 1 cm above the base plane z = 0, so a table top there does not touch it.
+Never checked: the pairs joined at a joint, whose capsules overlap there (base – upper arm,
+upper arm – forearm, forearm – flange).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from planner.collision.bodies import Body
 from planner.robots.arm import Arm
+from planner.robots.capsules import CapsuleGeometry, capsule_between
 from planner.robots.chains import model_from_axes
 
 __all__ = ["iiwa7", "iiwa14"]
@@ -56,7 +74,20 @@ def _iiwa(kind: str) -> Arm:
     ]
     limits = np.radians(IIWA_LIMITS_DEG)
     model = model_from_axes(joints, -limits, limits, tip_offset=np.array([0.0, 0.0, d_wf]), tip="tool0")
-    return Arm(model, "tool0", name=kind, v_max=np.radians(_VELOCITY_DEG[kind]))
+    lengths = (("d_bs", d_bs), ("d_ew", d_ew), ("d_se", d_se), ("d_wf", d_wf))
+    geometry = CapsuleGeometry(iiwa_bodies, lengths, name=kind)
+    return Arm(model, "tool0", name=kind, v_max=np.radians(_VELOCITY_DEG[kind]), geometry=geometry)
+
+
+def iiwa_bodies(*, d_bs: float, d_se: float, d_ew: float, d_wf: float) -> tuple[tuple[Body, ...], list]:
+    """Return the iiwa's capsule bodies and its never-checked pairs (module table) [m]."""
+    bodies = (
+        Body("base", 0, (capsule_between((0.0, 0.0, 0.1), (0.0, 0.0, d_bs - 0.1), 0.09, name="base"),)),
+        Body("upper_arm", 3, (capsule_between((0.0, 0.0, 0.0), (0.0, 0.0, d_se), 0.07, name="upper_arm"),)),
+        Body("forearm", 5, (capsule_between((0.0, 0.0, 0.0), (0.0, 0.0, d_ew), 0.065, name="forearm"),)),
+        Body("flange", 7, (capsule_between((0.0, 0.0, 0.0), (0.0, 0.0, d_wf - 0.05), 0.05, name="flange"),)),
+    )
+    return bodies, [("base", "upper_arm"), ("upper_arm", "forearm"), ("forearm", "flange")]
 
 
 def iiwa7() -> Arm:
