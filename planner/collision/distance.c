@@ -360,9 +360,13 @@ static inline __attribute__((always_inline)) double point_distance(const Model *
         g[2] = pl[4 * face + 2];
         if (worst <= 0.0)
             return worst;
+        /* the nearest point is on a facet that faces x (ν·x + β > 0): the others are skipped;
+           facet f is triangle f (the hull's facets are its triangles, in the same order) */
         double best = INFINITY, near[3] = {0.0, 0.0, 0.0};
         const double *tri = m->triangles + 9 * H[2];
         for (int t = 0; t < H[3]; t++) {
+            if (pl[4 * t] * x[0] + pl[4 * t + 1] * x[1] + pl[4 * t + 2] * x[2] + pl[4 * t + 3] <= 0.0)
+                continue;
             double cp[3];
             closest_on_triangle(x, tri + 9 * t, cp);
             double d2 = (x[0] - cp[0]) * (x[0] - cp[0]) + (x[1] - cp[1]) * (x[1] - cp[1]) +

@@ -534,31 +534,30 @@ def _closest_on_triangles(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
     return out
 
 
-def _hull_distance(x: np.ndarray, solid: Solid) -> tuple[np.ndarray, np.ndarray]:
+def _hull_distance(x: np.ndarray, solid: Solid, below: float) -> tuple[np.ndarray, np.ndarray]:
     assert solid.planes is not None and solid.triangles is not None
     v = x @ solid.planes[:, :3].T + solid.planes[:, 3]
     face = np.argmax(v, axis=1)
     worst = v[np.arange(len(x)), face]
     g = solid.planes[face, :3].copy()
     sd = worst.copy()
-    out = worst > 0.0
-    if np.any(out):
+    out = (worst > 0.0) & (worst < below)
+    if np.any(out):  # outside: the nearest point on the boundary triangles
         xo = x[out]
         cp = _closest_on_triangles(xo, solid.triangles)
         d2 = np.sum((xo[:, None, :] - cp) ** 2, axis=-1)
-        best = np.argmin(d2, axis=1)
-        near = cp[np.arange(len(xo)), best]
-        dist, gn = _round(xo - near, g[out])
-        sd[out] = dist
-        g[out] = gn
+        near = cp[np.arange(len(xo)), np.argmin(d2, axis=1)]
+        sd[out], g[out] = _round(xo - near, g[out])
     return sd, g
 
 
-def point_distances(solid: Solid, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def point_distances(solid: Solid, x: np.ndarray, *, below: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
     """Signed distances φ (N,) [m] of points x (N, 3) (solid frame) to the solid, gradients (N, 3).
 
     The gradients are unit vectors in the solid frame; on the non-differentiable sets, the
-    choices of the module docstring.
+    choices of the module docstring. With ``below``, a hull's φ is exact only where it is below
+    that value; elsewhere it is a facet plane's distance, a lower bound ≥ ``below`` (the C code's
+    ``distance_below``).
     """
     x = np.asarray(x, dtype=float).reshape(-1, 3)
     N = len(x)
@@ -575,7 +574,7 @@ def point_distances(solid: Solid, x: np.ndarray) -> tuple[np.ndarray, np.ndarray
         v[:, 2] -= np.clip(x[:, 2], -h[:, 1], h[:, 1])
         r, g = _round(v, _X)
         return r - h[:, 0], g
-    return _hull_distance(x, solid)
+    return _hull_distance(x, solid, below)
 
 
 def _solid_frames(layout: Layout, R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -637,7 +636,7 @@ def _witness_minimum(layout, frames, e: int, *, inner_only: bool, reach: float, 
         pts = layout.points[first:last]
         if not len(pts):
             continue
-        phi, _ = point_distances(layout.solids[k], (pts @ R[jc].T + p[jc] - pk[k]) @ Rk[k])
+        phi, _ = point_distances(layout.solids[k], (pts @ R[jc].T + p[jc] - pk[k]) @ Rk[k], below=reach)
         least = min(least, float(phi.min()))
         if least < stop:
             return least

@@ -121,7 +121,6 @@ class ExactModel:
         for req in self.geometry_data.distanceRequests:
             req.gjk_tolerance = GJK_TOLERANCE
             req.epa_tolerance = GJK_TOLERANCE
-            req.enable_nearest_points = False
         self._coal_version = coal.__version__
 
     def place(self, q: np.ndarray) -> None:
