@@ -33,6 +33,7 @@ FOLDER = {  # each kernel beside its module
     "q7_search": os.path.join(IK, "panda"),
     "srs_search": os.path.join(IK, "srs"),
     "numeric_lm": IK,
+    "distance": os.path.join(_installed_package(), "collision"),
 }
 
 
@@ -86,7 +87,9 @@ def test_compiled_kernels_without_a_compiler_and_an_empty_cache(tmp_path):
         "assert lib is not None and '/_numeric_lm' in lib._name, lib\n"
         "from planner.ik.panda import native as panda_native\n"
         "from planner.ik.srs import native as srs_native\n"
-        "for lib, name in ((panda_native.library(), 'q7_search'), (srs_native.library(), 'srs_search')):\n"
+        "from planner.collision import distance as collision_distance\n"
+        "for lib, name in ((panda_native.library(), 'q7_search'), (srs_native.library(), 'srs_search'),\n"
+        "                  (collision_distance.library(), 'distance')):\n"
         "    assert lib is not None and f'/_{name}' in lib._name, lib\n"
         "iiwa = pl.robots.iiwa14()\n"
         "Ti = iiwa.fk(0.3 * iiwa.upper)\n"

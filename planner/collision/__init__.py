@@ -9,6 +9,7 @@ gradients. This package sits beside :mod:`planner.robots` and imports none of ``
 
 from planner.collision.bodies import ArmGeometry, Body, SphereProxy
 from planner.collision.geometry import GeometrySource, load_geometry, mesh_is_convex, read_mesh
+from planner.collision.model import CollisionModel, ExactPair, ProxyPair
 from planner.collision.proxy import fit_proxy
 from planner.collision.scene import Scene, SceneObject
 from planner.collision.shapes import Shape
@@ -25,4 +26,7 @@ __all__ = [
     "fit_proxy",
     "Scene",
     "SceneObject",
+    "CollisionModel",
+    "ExactPair",
+    "ProxyPair",
 ]

@@ -359,7 +359,9 @@ class Layout:
         self.pair_a = _ints(pairs[:, 1])
         self.pair_b = _ints(pairs[:, 2])
         ja = self.sphere_joint[self.pair_a]
-        jb = np.where(self.pair_self == 1, self.sphere_joint[self.pair_b], 0)
+        jb = np.zeros_like(ja)
+        own = self.pair_self == 1
+        jb[own] = self.sphere_joint[self.pair_b[own]]
         higher = ja >= jb
         self.pair_rows = _ints(
             np.column_stack(

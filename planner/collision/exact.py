@@ -10,7 +10,9 @@ the set of coal pairs between their shapes.
 
 Contact means "distance < margin": every coal collision request carries the margin as its
 ``security_margin``. Distances come from coal's ``computeDistance`` (negative in penetration
-for convex pairs; coal's own tolerance, GJK to ``GJK_TOLERANCE``).
+for convex pairs), GJK run until its duality gap is below :data:`GJK_TOLERANCE` [m] (absolute):
+the lower bounds of :meth:`~planner.collision.CollisionModel.pair_lower_bounds` subtract
+:data:`DISTANCE_TOL`, a thousand times more.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from planner.collision.shapes import Shape
 
 __all__ = ["ExactModel", "coal_geometry", "GJK_TOLERANCE", "DISTANCE_TOL"]
 
-#: coal's GJK / EPA tolerance [m] set on every request.
+#: coal's GJK (absolute duality gap) and EPA tolerance [m], set on every request.
 GJK_TOLERANCE = 1e-9
 #: [m] what an exact distance may exceed the truth by: the lower bounds subtract it.
 DISTANCE_TOL = 1e-6
@@ -113,14 +115,16 @@ class ExactModel:
             self.ranges.append(range(start, count))
         self.geometry_model = gm
         self.geometry_data = pin.GeometryData(gm)
+        for req in [*self.geometry_data.collisionRequests, *self.geometry_data.distanceRequests]:
+            # GJK stops when its duality gap (an upper minus a lower bound of the distance) is
+            # below GJK_TOLERANCE, in metres
+            req.gjk_convergence_criterion = coal.GJKConvergenceCriterion.DualityGap
+            req.gjk_convergence_criterion_type = coal.GJKConvergenceCriterionType.Absolute
+            req.gjk_tolerance = GJK_TOLERANCE
+            req.epa_tolerance = GJK_TOLERANCE
         for req in self.geometry_data.collisionRequests:
             req.security_margin = float(margin)
-            req.gjk_tolerance = GJK_TOLERANCE
-            req.epa_tolerance = GJK_TOLERANCE
             req.enable_contact = False
-        for req in self.geometry_data.distanceRequests:
-            req.gjk_tolerance = GJK_TOLERANCE
-            req.epa_tolerance = GJK_TOLERANCE
         self._coal_version = coal.__version__
 
     def place(self, q: np.ndarray) -> None:

@@ -329,9 +329,10 @@ class CollisionModel:
     def pair_lower_bounds(self, q, *, threshold: float | None = None) -> np.ndarray:
         """Per exact pair, a proven lower bound ℓ_e(q) [m] on the distance between its shapes.
 
-        ℓ_e is the pair's proxy minimum where that is ≥ ``threshold`` (default the margin), else
-        max(proxy minimum, coal's distance − DISTANCE_TOL) (coal's distance is ≤ 0 in contact).
-        The distance bounded is the unsigned one (0 when the shapes touch or overlap).
+        ℓ_e is the pair's proxy minimum where that is ≥ ``threshold`` [m] (default the margin;
+        ``inf``: never), else max(proxy minimum, coal's distance − DISTANCE_TOL) (coal's
+        distance is ≤ 0 in contact). The distance bounded is the unsigned one (0 when the shapes
+        touch or overlap).
 
         Returns
         -------
@@ -339,7 +340,12 @@ class CollisionModel:
             In the order of :attr:`pairs`.
         """
         q = self._q(q)
-        cut = self.margin if threshold is None else check_number(threshold, "threshold [m]", max=MAX_LENGTH)
+        if threshold is None:
+            cut = self.margin
+        elif isinstance(threshold, (int, float, np.floating)) and threshold == np.inf:
+            cut = np.inf  # the exact distance of every pair
+        else:
+            cut = check_number(threshold, "threshold [m]", max=MAX_LENGTH)
         low = self.kernel.minima(q)
         if low is None:
             self._refuse(q)

@@ -1,0 +1,406 @@
+"""CollisionModel: exact verdicts against an independent Pinocchio + coal check, and the proxy's bounds.
+
+The independent check is built here from the URDF itself (``pin.buildGeomFromUrdf`` for the
+collision objects, their joints and placements, every pair, the SRDF's pairs removed, the
+scene's shapes as coal primitives made in this file) and asked ``computeCollisions`` /
+``computeDistances``: none of CollisionModel's code (its geometry loader, its coal geometries,
+its pair list, its screens). Each mesh is read again by the few lines of :func:`_obj` into a
+coal BVH: coal 3.0.3's assimp loader, which buildGeomFromUrdf uses, joins the wrong vertices
+in a multi-part OBJ (the Panda's link6.obj: 9 parts), which made a reference that disagreed
+with the file on 3 configurations in 1,000.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+from test_collision_distance import (
+    MBM,
+    SCENARIOS,
+    _chain_arm,
+    _offset,
+    configurations,
+    model,
+    panda,
+    scene,
+    spherized,
+    with_proxy,
+)
+
+import planner as pl
+from planner.collision import Body, Scene, SceneObject, Shape, SphereProxy, distance
+from planner.collision.model import CollisionModel
+from planner.errors import InvalidInput, PlannerError
+
+# -- the independent check ----------------------------------------------------------------------
+
+
+def _coal_primitive(shape: Shape):
+    kind, dims = shape.kind, shape.dims
+    return {
+        "box": lambda: coal.Box(*dims),
+        "sphere": lambda: coal.Sphere(dims[0]),
+        "cylinder": lambda: coal.Cylinder(dims[0], dims[1]),
+        "capsule": lambda: coal.Capsule(dims[0], dims[1]),
+    }[kind]()
+
+
+def _obj(path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and triangles of a Wavefront OBJ file (its polygons split into fans)."""
+    V, F = [], []
+    with open(path) as fh:
+        for line in fh:
+            w = line.split()
+            if w and w[0] == "v":
+                V.append([float(x) for x in w[1:4]])
+            elif w and w[0] == "f":
+                idx = [int(x.split("/")[0]) for x in w[1:]]
+                idx = [i - 1 if i > 0 else len(V) + i for i in idx]
+                F += [[idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1)]
+    return np.array(V), np.array(F)
+
+
+def _bvh(path):
+    V, F = _obj(path)
+    bvh = coal.BVHModelOBBRSS()
+    bvh.beginModel(len(F), len(V))
+    bvh.addVertices(V)
+    bvh.addTriangles(F)
+    bvh.endModel()
+    return bvh
+
+
+class Independent:
+    """The Panda's URDF meshes (BVH) and a scene's primitives in a Pinocchio GeometryModel."""
+
+    def __init__(self, scenario: str):
+        arm = panda()
+        self.model = arm.model
+        self.data = self.model.createData()
+        g = pin.buildGeomFromUrdf(self.model, str(MBM / "panda.urdf"), pin.COLLISION, package_dirs=[str(MBM)])
+        links = len(g.geometryObjects)
+        for obj in g.geometryObjects:
+            assert np.all(obj.meshScale == 1.0)
+            obj.geometry = _bvh(obj.meshPath)
+        g.addAllCollisionPairs()
+        with open(MBM / "panda.srdf") as fh:
+            pin.removeCollisionPairsFromXML(self.model, g, fh.read())
+        sc = scene(scenario)
+        for obj in sc.objects:
+            for k, shape in enumerate(obj.shapes):
+                placement = pin.SE3(shape.pose[:3, :3], shape.pose[:3, 3])
+                gid = g.addGeometryObject(
+                    pin.GeometryObject(f"{obj.name}/{k}", 0, placement, _coal_primitive(shape))
+                )
+                for i in range(links):
+                    g.addCollisionPair(pin.CollisionPair(i, gid))
+        self.geometry = g
+        self.gdata = pin.GeometryData(g)
+
+    def in_collision(self, q) -> bool:
+        return pin.computeCollisions(self.model, self.data, self.geometry, self.gdata, q, True)
+
+    def clearance(self, q) -> float:
+        """The least distance over the pairs, or ≤ 0 where some pair is in contact."""
+        if pin.computeCollisions(self.model, self.data, self.geometry, self.gdata, q, False):
+            return 0.0
+        pin.computeDistances(self.model, self.data, self.geometry, self.gdata, q)
+        return min(r.min_distance for r in self.gdata.distanceResults)
+
+
+@functools.cache
+def independent(scenario: str) -> Independent:
+    return Independent(scenario)
+
+
+def test_the_scenes_allow_exactly_the_srdf_pairs():
+    """So removing the SRDF's pairs in the independent check is the whole of the ACM."""
+    arm = panda()
+    names = {b.name for b in arm.geometry.bodies}
+    for scenario in SCENARIOS:
+        allowed = {frozenset(p) for p in scene(scenario).allowed}
+        assert {p for p in allowed if p <= names} == {p for p in arm.geometry.disabled if p <= names}
+
+
+# -- in_collision -------------------------------------------------------------------------------
+
+
+def _check_agreement(scenario: str, count: int, seed: int, proxy: str) -> None:
+    cm = model(scenario, proxy)
+    truth = independent(scenario)
+    Q = configurations(cm.arm, count, seed)
+    mine = cm.in_collision_batch(Q)
+    want = np.array([truth.in_collision(q) for q in Q])
+    bad = np.flatnonzero(mine != want)
+    assert bad.size == 0, (scenario, bad[:5], Q[bad[:2]])
+    assert 0.05 < want.mean() < 0.95  # both verdicts are exercised
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("proxy", ["own", "covering"])
+def test_in_collision_agrees_with_pinocchio_and_coal_on_the_meshes(scenario, proxy):
+    _check_agreement(scenario, 1000 if proxy == "own" else 150, 21, proxy)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_in_collision_agrees_with_pinocchio_and_coal_on_the_meshes_10000(scenario):
+    _check_agreement(scenario, 10_000, 22, "own")
+
+
+def test_batch_single_and_python_kernel_agree():
+    cm = model("cage_panda", "covering", 0.01)
+    Q = configurations(cm.arm, 200, 23)
+    batch = cm.in_collision_batch(Q)
+    assert [cm.in_collision(q) for q in Q] == batch.tolist()
+    slow = CollisionModel(cm.arm, cm.scene, margin=cm.margin)
+    slow.kernel = distance.Kernel(cm.kernel.layout, None)
+    assert slow.in_collision_batch(Q[:40]).tolist() == batch[:40].tolist()
+    assert cm.in_collision_batch(np.zeros((0, 7))).shape == (0,)
+
+
+def test_margin_means_exact_distance_below_it():
+    """in_collision with margin m is clearance < m (configurations spread around contact)."""
+    m = 0.03
+    cm = model("table_pick_panda", "covering", m)
+    truth = independent("table_pick_panda")
+    Q = configurations(cm.arm, 100, 24)
+    near = 0
+    for q in Q:
+        c = truth.clearance(q)
+        if abs(c - m) < 1e-5:
+            continue  # within coal's tolerances of the threshold
+        assert cm.in_collision(q) == (c < m), (q, c)
+        near += 0 < c < m
+    assert near > 2
+
+
+# -- clearance, lower bounds, the proxy's conservativeness ---------------------------------------
+
+
+def _check_conservative(scenario: str, count: int, seed: int) -> None:
+    truth = independent(scenario)
+    for proxy in ("own", "covering"):
+        cm = model(scenario, proxy)
+        for q in configurations(cm.arm, count, seed):
+            exact = truth.clearance(q)
+            proxy_clearance = cm.signed_distances(q)[0].min()
+            assert proxy_clearance <= max(exact, 0.0) + 1e-9, (proxy, q, proxy_clearance, exact)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_proxy_clearance_never_exceeds_the_exact_clearance(scenario):
+    """The least proxy distance is ≤ the independent exact clearance, 0 exceptions (own and covering)."""
+    _check_conservative(scenario, 30, 25)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_proxy_clearance_never_exceeds_the_exact_clearance_1000(scenario):
+    _check_conservative(scenario, 1000, 28)
+
+
+def test_the_spherized_urdf_is_not_conservative():
+    """The check above has teeth: the 59 spheres of the spherized URDF miss the meshes somewhere."""
+    cm = model("box_panda", "spherized")
+    truth = independent("box_panda")
+    excess = [cm.signed_distances(q)[0].min() - truth.clearance(q) for q in configurations(cm.arm, 60, 26)]
+    assert max(excess) > 1e-3
+
+
+def _pair_distance(cm: CollisionModel, e: int, q) -> float:
+    """The distance (0 in contact) of exact pair e, by coal on the pair's own shapes, brute force."""
+    arm = cm.arm
+    data = arm.model.createData()
+    pin.forwardKinematics(arm.model, data, q)
+    pair = cm.pairs[e]
+    bodies = arm.geometry.bodies
+
+    def placed(body):
+        M = data.oMi[body.joint].homogeneous if body.joint else np.eye(4)
+        return [(s, M @ s.pose) for s in body.shapes]
+
+    from planner.collision.exact import coal_geometry
+
+    left = placed(bodies[pair.a])
+    right = (
+        placed(bodies[pair.b])
+        if pair.kind == "self"
+        else [(s, s.pose) for s in cm.scene.objects[pair.b].shapes]
+    )
+    best = np.inf
+    req = coal.DistanceRequest()
+    req.gjk_convergence_criterion = coal.GJKConvergenceCriterion.DualityGap
+    req.gjk_convergence_criterion_type = coal.GJKConvergenceCriterionType.Absolute
+    req.gjk_tolerance = 1e-10
+    for sa, Ta in left:
+        for sb, Tb in right:
+            T1, T2 = coal.Transform3s(Ta[:3, :3], Ta[:3, 3]), coal.Transform3s(Tb[:3, :3], Tb[:3, 3])
+            ga, gb = coal_geometry(sa), coal_geometry(sb)
+            if coal.collide(ga, T1, gb, T2, coal.CollisionRequest(), coal.CollisionResult()):
+                return 0.0
+            best = min(best, coal.distance(ga, T1, gb, T2, req, coal.DistanceResult()))
+    return best
+
+
+def test_pair_lower_bounds_and_clearance_against_brute_force():
+    cm = model("bookshelf_tall_panda", "covering", 0.02)
+    rng_q = configurations(cm.arm, 6, 27)
+    exact_seen = 0
+    for q in rng_q:
+        low = cm.pair_lower_bounds(q)
+        proxy_min = cm.kernel.minima(q)
+        truth = np.array([_pair_distance(cm, e, q) for e in range(len(cm.pairs))])
+        assert np.all(low <= truth + 1e-12)
+        far = proxy_min >= cm.margin
+        np.testing.assert_array_equal(low[far], proxy_min[far])  # enough: the proxy's own bound
+        free = ~far & (truth > 0)
+        np.testing.assert_allclose(low[free], truth[free], atol=2e-6)  # else coal's, minus its tolerance
+        exact_seen += int(free.sum())
+        c = cm.clearance(q)
+        if truth.min() > 0:
+            assert c == pytest.approx(truth.min(), abs=1e-9)
+        else:
+            assert c <= 0
+    assert exact_seen > 0
+    assert cm.pair_lower_bounds(rng_q[0], threshold=np.inf) == pytest.approx(
+        [_pair_distance(cm, e, rng_q[0]) for e in range(len(cm.pairs))], abs=2e-6
+    )
+
+
+def test_an_obstacle_inside_a_link_is_a_contact_though_the_spheres_miss_it():
+    """A box link whose spheres cover its surface but not its middle, and a small ball in the middle."""
+    side = 0.2
+    link = Body("block", 3, (Shape.box(side, side, side),))
+    # one sphere beyond the centre of each face, reaching the face's corners: the surface is
+    # covered, the middle (farther than 0.2 − 0.173 from every sphere) is not
+    normals = np.vstack([np.eye(3), -np.eye(3)])
+    centres = normals * (side / 2 + 0.1)
+    radius = np.sqrt(0.1**2 + 2 * (side / 2) ** 2)
+    proxy = SphereProxy(np.zeros(6, dtype=int), centres, np.full(6, radius), np.zeros(6))
+    arm = _chain_arm([link], proxy)
+    middle = np.array([0.0, 0.0, 0.7])  # frame 3's origin at q = 0
+    ball = Scene([SceneObject("pebble", (Shape.sphere(0.01, pose=_offset(np.eye(4), middle)),))])
+    cm = CollisionModel(arm, ball)
+    q = np.zeros(3)
+    assert cm.signed_distances(q)[0].min() > 0.01  # the proxy alone would call it free
+    assert cm.in_collision(q)
+    assert cm.clearance(q) <= 0
+    assert cm.pair_lower_bounds(q)[0] <= 0
+    q_away = np.array([0.0, 1.5, 0.0])  # joint 2 swings the block 0.4 m away
+    assert not cm.in_collision(q_away) and cm.clearance(q_away) > 0.2
+
+
+def test_allowed_pairs_are_left_out_and_pairs_are_grouped():
+    sc = scene("box_panda")
+    cm = model("box_panda", "spherized")
+    bodies = cm.arm.geometry.bodies
+    assert len(cm.pairs) == len(bodies) * len(sc.objects) + len(cm.arm.geometry.self_pairs())
+    start = 0
+    for e, pair in enumerate(cm.pairs):
+        assert pair.proxy.start == start and len(pair.proxy) > 0
+        for i in pair.proxy:
+            pp = cm.proxy_pairs[i]
+            assert pp.pair == e and pp.kind == pair.kind
+            assert cm.arm.geometry.proxy.body[pp.a] == pair.a
+        start = pair.proxy.stop
+    assert start == len(cm.proxy_pairs)
+    fewer = CollisionModel(cm.arm, Scene(sc.objects, allowed=[*sc.allowed, ("panda_link0", "base")]))
+    assert ("panda_link0", "base") not in {p.names for p in fewer.pairs}
+    assert len(fewer.pairs) == len(cm.pairs) - 1
+    assert "98 exact pairs" in repr(cm)
+
+
+# -- bad input -----------------------------------------------------------------------------------
+
+
+def _one_line(excinfo) -> None:
+    assert "\n" not in str(excinfo.value) and str(excinfo.value)
+
+
+def test_bad_input_is_one_line():
+    cm = model("box_panda", "spherized")
+    with pytest.raises(InvalidInput) as e:
+        CollisionModel(pl.robots.armar7(), None)
+    _one_line(e)
+    assert "no collision geometry" in str(e.value)
+    cases = [
+        lambda: cm.in_collision(np.zeros(6)),
+        lambda: cm.in_collision(np.full(7, np.nan)),
+        lambda: cm.in_collision([0, 0, 0, 0, 0, 0, np.inf]),
+        lambda: cm.in_collision("q"),
+        lambda: cm.signed_distances(np.zeros((7, 1))),
+        lambda: cm.signed_distances(np.zeros(7), pairs=[len(cm.proxy_pairs)]),
+        lambda: cm.signed_distances(np.zeros(7), pairs=[0.5]),
+        lambda: cm.clearance(np.array([np.nan] * 7)),
+        lambda: cm.pair_lower_bounds(np.zeros(7), threshold=np.nan),
+        lambda: cm.in_collision_batch(np.zeros((3, 6))),
+        lambda: cm.in_collision_batch(np.array([[np.nan] * 7])),
+        lambda: CollisionModel(cm.arm, None, margin=-0.1),
+        lambda: CollisionModel(cm.arm, None, margin=np.nan),
+        lambda: CollisionModel(cm.arm, "scene.yaml"),
+        lambda: Scene([SceneObject("x", (Shape.box(1, 1, 1, pose=np.full((4, 4), np.nan)),))]),
+    ]
+    for case in cases:
+        with pytest.raises(InvalidInput) as e:
+            case()
+        _one_line(e)
+    with pytest.raises(PlannerError):
+        cm.signed_distances(np.full(7, 1e7))
+    d, J = cm.signed_distances([0.0] * 7, pairs=[3, 1])
+    assert d.shape == (2,) and J.shape == (2, 7)
+
+
+def test_a_body_without_spheres_is_refused():
+    arm = panda()
+    proxy = arm.geometry.proxy
+    keep = proxy.body != 3
+    partial = SphereProxy(proxy.body[keep], proxy.centers[keep], proxy.radii[keep], proxy.inflation[keep])
+    with pytest.raises(InvalidInput, match="no proxy sphere"):
+        CollisionModel(with_proxy(arm, partial), None)
+
+
+def test_too_many_proxy_pairs_are_refused_before_building():
+    """59 spheres × 20,000 objects = 1.18 million proxy pairs: refused, before the kernel is laid out."""
+    pebble = Shape.sphere(0.01, pose=_offset(np.eye(4), [2.0, 0.0, 0.0]))
+    grid = [SceneObject(f"b{i}", (pebble,)) for i in range(20_000)]
+    with pytest.raises(InvalidInput, match="proxy pairs") as e:
+        CollisionModel(with_proxy(panda(), spherized()), Scene(grid))
+    _one_line(e)
+
+
+# -- the CasADi form -----------------------------------------------------------------------------
+
+
+def test_casadi_function_values_jacobian_and_an_ipopt_solve():
+    import casadi as ca
+
+    sc = Scene([SceneObject("wall", (Shape.box(0.05, 1.0, 1.0, pose=_offset(np.eye(4), [0.45, 0.0, 0.5])),))])
+    cm = CollisionModel(with_proxy(panda(), spherized()), sc)
+    f = cm.casadi_function()
+    q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+    d, J = cm.signed_distances(q0)
+    np.testing.assert_allclose(np.asarray(f(q0)).ravel(), d)
+    x = ca.MX.sym("q", 7)
+    jac = ca.Function("proxy_jacobian", [x], [ca.jacobian(f(x), x)])
+    np.testing.assert_allclose(np.asarray(jac(q0)), J)
+    # reach toward the wall, keeping 2 cm of proxy clearance
+    goal = np.array([0.0, 0.6, 0.0, -1.0, 0.0, 1.6, 0.8])
+    world = [i for i, p in enumerate(cm.proxy_pairs) if p.kind == "world"]
+    nlp = {"x": x, "f": ca.sumsqr(x - goal), "g": f(x)[world]}
+    opts = {"ipopt.hessian_approximation": "limited-memory", "ipopt.print_level": 0, "print_time": False}
+    from planner._silence import silenced
+
+    with silenced():
+        solver = ca.nlpsol("s", "ipopt", nlp, opts)
+        sol = solver(x0=q0, lbg=0.02, ubg=np.inf, lbx=cm.arm.lower, ubx=cm.arm.upper)
+    assert solver.stats()["success"]
+    q = np.asarray(sol["x"]).ravel()
+    dq = cm.signed_distances(q, pairs=world)[0]
+    assert dq.min() >= 0.02 - 1e-6
+    assert dq.min() <= 0.02 + 1e-4  # the wall is in the way: the constraint is active
+    assert np.linalg.norm(q - goal) > 0.05
