@@ -301,8 +301,11 @@ class CollisionModel:
         Q = as_matrix(Q, (-1, self.arm.n), "Q", bound=MAX_MAGNITUDE, cap=MAX_BATCH)
         status = self.kernel.screen_batch(Q, self.margin)
         out = status == 1
-        for k in np.flatnonzero(status == 2):
-            out[k] = self._screened(np.ascontiguousarray(Q[k]))
+        undecided = np.flatnonzero(status == 2)
+        if undecided.size:
+            with silenced():  # once for the loop (the inner uses are a counter)
+                for k in undecided:
+                    out[k] = self._screened(np.ascontiguousarray(Q[k]))
         return out
 
     def clearance(self, q) -> float:

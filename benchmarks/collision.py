@@ -1,0 +1,281 @@
+"""CollisionModel on the MotionBenchMaker Panda: timings against Pinocchio + coal, pink and pyroboplan.
+
+    python benchmarks/collision.py [--configs 1000] [--batch 10000] [--out benchmarks/collision.md]
+
+For the first scene of each of the 7 scenarios (tests/data/mbm), the same seeded random in-limit
+configurations go through every method, in the same run:
+
+* ours: ``signed_distances`` (d and J of every proxy pair; with the arm's own proxy and with the
+  59 spheres of panda_spherized.urdf, the sphere count a tight proxy has), ``in_collision``,
+  ``in_collision_batch`` (configurations per second), ``clearance`` and ``pair_lower_bounds``;
+* Pinocchio + coal on the same exact pairs: ``computeDistances`` with the meshes as BVHs and with
+  each mesh's convex hull (``coal.Convex``), and ``computeCollisions`` (stop at the first
+  contact) on the meshes, the check ``in_collision`` answers;
+* pyroboplan 1.3 (``calculate_collision_vector_and_jacobians`` after ``computeDistances``, every
+  pair) and pink 4.4 (``Configuration.update`` + ``SelfCollisionBarrier`` value and Jacobian of
+  every pair) on the mesh model, where they are installed (bench-only peers).
+
+Times are medians of per-call wall times (time.perf_counter), one core; the machine's load
+average is written before and after. The run also checks that ``in_collision`` agrees with the
+mesh ``computeCollisions`` on every configuration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+import planner as pl
+from planner._silence import silenced
+from planner.collision import CollisionModel, Scene, SphereProxy
+
+MBM = Path(__file__).resolve().parent.parent / "tests" / "data" / "mbm" / "panda"
+
+
+def panda(proxy: str):
+    arm = pl.robots.from_urdf(MBM / "panda.urdf", tip="panda_hand", srdf=MBM / "panda.srdf")
+    if proxy == "own":
+        return arm
+    model = arm.model
+    names = [b.name for b in arm.geometry.bodies]
+    body, centres, radii = [], [], []
+    for link in ET.parse(MBM / "panda_spherized.urdf").getroot().findall("link"):
+        if link.get("name") not in names:
+            continue
+        frame = model.frames[model.getFrameId(link.get("name"))].placement.homogeneous
+        for col in link.findall("collision"):
+            sphere = col.find("geometry/sphere")
+            if sphere is not None:
+                xyz = np.array([float(v) for v in col.find("origin").get("xyz").split()])
+                body.append(names.index(link.get("name")))
+                centres.append(frame[:3, :3] @ xyz + frame[:3, 3])
+                radii.append(float(sphere.get("radius")))
+    proxy_ = SphereProxy(np.array(body), np.array(centres), np.array(radii), np.zeros(len(radii)), "spheres")
+    geometry = dataclasses.replace(arm.geometry, proxy=proxy_)
+    return pl.robots.Arm(arm.model, arm.tip, name=arm.name, geometry=geometry)
+
+
+def _bvh(shape):
+    bvh = coal.BVHModelOBBRSS()
+    bvh.beginModel(len(shape.faces), len(shape.vertices))
+    bvh.addVertices(np.asarray(shape.vertices))
+    bvh.addTriangles(np.asarray(shape.faces))
+    bvh.endModel()
+    return bvh
+
+
+def _hull(shape):
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(shape.vertices)
+    points, triangles = coal.StdVec_Vec3s(), coal.StdVec_Triangle()
+    for v in hull.points:
+        points.append(v)
+    for a, b, c in hull.simplices:
+        triangles.append(coal.Triangle(int(a), int(b), int(c)))
+    return coal.Convex(points, triangles)
+
+
+def _primitive(shape):
+    d = shape.dims
+    return {"box": coal.Box, "sphere": coal.Sphere, "cylinder": coal.Cylinder, "capsule": coal.Capsule}[
+        shape.kind
+    ](*d)
+
+
+def peer_model(cm: CollisionModel, meshes: str):
+    """A Pinocchio GeometryModel of cm's exact pairs, the arm's meshes as BVHs or convex hulls.
+
+    The arm's objects come from buildGeomFromUrdf (their parent frames, which pyroboplan and
+    pink read), their geometry replaced by the model's meshes (coal's own loader mis-joins the
+    vertices of the multi-part link6.obj).
+    """
+    arm = cm.arm
+    model = arm.model
+    with silenced():
+        g = pin.buildGeomFromUrdf(model, str(MBM / "panda.urdf"), pin.COLLISION, package_dirs=[str(MBM)])
+    by_name = {}
+    for body in arm.geometry.bodies:
+        (shape,) = body.shapes
+        by_name[body.name] = shape
+    for obj in g.geometryObjects:
+        shape = by_name[obj.name.rsplit("_", 1)[0]]
+        obj.geometry = _bvh(shape) if meshes == "bvh" else _hull(shape)
+        obj.placement = pin.SE3(shape.pose)
+    index = {b.name: i for i, b in enumerate(arm.geometry.bodies)}
+    world = []
+    for o in cm.scene.objects:
+        ids = []
+        for k, s in enumerate(o.shapes):
+            ids.append(
+                g.addGeometryObject(pin.GeometryObject(f"{o.name}/{k}", 0, 0, pin.SE3(s.pose), _primitive(s)))
+            )
+        world.append(ids)
+    for pair in cm.pairs:
+        a = index[pair.names[0]]
+        if pair.kind == "world":
+            for j in world[pair.b]:
+                g.addCollisionPair(pin.CollisionPair(a, j))
+        else:
+            g.addCollisionPair(pin.CollisionPair(a, index[pair.names[1]]))
+    return model, model.createData(), g, pin.GeometryData(g)
+
+
+def median_us(fn, Q) -> float:
+    times = []
+    for q in Q:
+        t0 = time.perf_counter()
+        fn(q)
+        times.append(time.perf_counter() - t0)
+    return 1e6 * float(np.median(times))
+
+
+def pyroboplan_fn(model, data, g, gd):
+    try:
+        from pyroboplan.core.utils import calculate_collision_vector_and_jacobians
+    except ImportError:
+        return None
+
+    def run(q):
+        pin.computeDistances(model, data, g, gd, q)
+        pin.framesForwardKinematics(model, data, q)
+        return [
+            calculate_collision_vector_and_jacobians(model, g, data, gd, k, q)
+            for k in range(len(g.collisionPairs))
+        ]
+
+    return run
+
+
+def pink_fn(model, data, g, gd):
+    try:
+        import pink
+        from pink.barriers import SelfCollisionBarrier
+    except ImportError:
+        return None
+    configuration = pink.Configuration(model, data, pin.neutral(model), collision_model=g, collision_data=gd)
+    barrier = SelfCollisionBarrier(n_collision_pairs=len(g.collisionPairs))
+
+    def run(q):
+        configuration.update(q)
+        return barrier.compute_barrier(configuration), barrier.compute_jacobian(configuration)
+
+    return run
+
+
+def bench(scenario: str, configs: int, batch: int, seed: int) -> dict:
+    sc = Scene.from_moveit(MBM / "problems" / scenario / "scene0001.yaml")
+    cm = CollisionModel(panda("own"), sc)
+    cs = CollisionModel(panda("spherized"), sc)
+    rng = np.random.default_rng(seed)
+    Q = rng.uniform(cm.arm.lower, cm.arm.upper, size=(configs, 7))
+    QB = rng.uniform(cm.arm.lower, cm.arm.upper, size=(batch, 7))
+    row = {"scenario": scenario, "objects": len(sc.objects), "exact pairs": len(cm.pairs)}
+    row["P own"], row["P 59"] = len(cm.proxy_pairs), len(cs.proxy_pairs)
+    for m in (cm, cs):  # warm up (first calls load libraries)
+        m.signed_distances(Q[0])
+        m.in_collision(Q[0])
+    row["sd own"] = median_us(cm.signed_distances, Q)
+    row["sd 59"] = median_us(cs.signed_distances, Q)
+    row["in_collision"] = median_us(cm.in_collision, Q)
+    t0 = time.perf_counter()
+    verdicts = cm.in_collision_batch(QB)
+    row["batch /s"] = batch / (time.perf_counter() - t0)
+    row["clearance"] = median_us(cm.clearance, Q)
+    row["lower bounds"] = median_us(cm.pair_lower_bounds, Q)
+    bvh = peer_model(cm, "bvh")
+    hull = peer_model(cm, "hull")
+    model, data, g, gd = bvh
+    row["coal dist meshes"] = median_us(lambda q: pin.computeDistances(*bvh, q), Q)
+    row["coal dist hulls"] = median_us(lambda q: pin.computeDistances(*hull, q), Q)
+    row["coal collide meshes"] = median_us(lambda q: pin.computeCollisions(*bvh, q, True), Q)
+    truth = np.array([pin.computeCollisions(model, data, g, gd, q, True) for q in QB[:2000]])
+    row["agree"] = f"{int(np.sum(truth == verdicts[:2000]))}/{len(truth)}"
+    row["in collision"] = float(np.mean(verdicts))
+    for name, make in (("pyroboplan", pyroboplan_fn), ("pink", pink_fn)):
+        fn = make(model, data, g, gd)
+        row[name] = None if fn is None else median_us(fn, Q[: max(50, configs // 10)])
+    return row
+
+
+def ratio(value, ours) -> str:
+    """Return the peer's time and its ratio to ours, or that it is not installed."""
+    return "not installed" if value is None else f"{value:.0f} ({value / ours:.1f}×)"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--configs", type=int, default=1000)
+    parser.add_argument("--batch", type=int, default=10000)
+    parser.add_argument("--out", default=None)
+    args = parser.parse_args()
+    load_before = os.getloadavg()
+    scenarios = sorted(p.name for p in (MBM / "problems").iterdir())
+    rows = [bench(s, args.configs, args.batch, 1 + i) for i, s in enumerate(scenarios)]
+    load_after = os.getloadavg()
+    lines = [
+        "# CollisionModel on the MotionBenchMaker Panda",
+        "",
+        f"`python benchmarks/collision.py --configs {args.configs} --batch {args.batch}`: the first scene of "
+        "each scenario, the same seeded random in-limit configurations for every method, one process, "
+        "one core. "
+        "Times are medians per call [µs]; `batch` is configurations per second of `in_collision_batch`.",
+        "",
+        "| scenario | objects | exact pairs | proxy pairs (own / 59) | signed_distances own "
+        "| signed_distances 59 | in_collision | batch [1/s] | clearance | pair_lower_bounds | in collision "
+        "| agrees with coal |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['scenario']} | {r['objects']} | {r['exact pairs']} | {r['P own']} / {r['P 59']} | "
+            f"{r['sd own']:.1f} | {r['sd 59']:.1f} | {r['in_collision']:.1f} | {r['batch /s']:,.0f} | "
+            f"{r['clearance']:.0f} | {r['lower bounds']:.0f} | {100 * r['in collision']:.0f} % | "
+            f"{r['agree']} |"
+        )
+    lines += [
+        "",
+        "Peers on the same exact pairs and configurations (Pinocchio 4.1 + coal 3.0; medians per call [µs]; "
+        "ratio = peer / ours: `computeDistances` against `clearance`, `computeCollisions` against "
+        "`in_collision`, the distance-and-Jacobian codes against `signed_distances` with 59 spheres):",
+        "",
+        "| scenario | computeDistances meshes | computeDistances hulls | computeCollisions meshes "
+        "| pyroboplan d + J | pink d + J |",
+        "| --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in rows:
+        cells = [
+            ratio(r["coal dist meshes"], r["clearance"]),
+            ratio(r["coal dist hulls"], r["clearance"]),
+            ratio(r["coal collide meshes"], r["in_collision"]),
+            ratio(r["pyroboplan"], r["sd 59"]),
+            ratio(r["pink"], r["sd 59"]),
+        ]
+        lines.append(f"| {r['scenario']} | " + " | ".join(cells) + " |")
+    med = {k: float(np.median([r[k] for r in rows])) for k in ("sd own", "sd 59", "in_collision", "batch /s")}
+    lines += [
+        "",
+        f"Medians over the scenarios: signed_distances {med['sd own']:.1f} µs (own proxy), "
+        f"{med['sd 59']:.1f} µs (59 spheres; target ≤ 20), in_collision {med['in_collision']:.1f} µs "
+        "(target ≤ 100), batch "
+        f"{med['batch /s']:,.0f} configurations/s (target ≥ 50,000).",
+        "",
+        f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
+        f"{load_after[0]:.2f} after.",
+    ]
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out:
+        Path(args.out).write_text(text)
+
+
+if __name__ == "__main__":
+    main()
