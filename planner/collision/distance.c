@@ -1,6 +1,6 @@
 /*
  * The proxy distances of planner.collision (the compiled kernel): signed distances of an arm's
- * spheres to the world's solids and to each other, their Jacobians ∂d/∂q, the proxy minimum of
+ * spheres to the world's solids and to each other, their Jacobians ∂d/∂q, the proxy bound of
  * each exact pair, and the collision screen of CollisionModel.in_collision. The same equations,
  * constants and pair order as planner/collision/distance.py, which documents the mathematics
  * and is the reference and the fallback; called through ctypes with buffers allocated there.
@@ -8,6 +8,12 @@
  * Frames: T_0 = I (the base), T_j = T_{j−1} · M_j · Rot(u_j, q_j) (or · Trans(u_j q_j)) for the
  * arm's joints j = 1 … n. A sphere, a solid or a witness point is fixed in one frame T_j.
  * Matrices are row-major; a pose is 12 doubles: the rotation (9) then the translation (3).
+ *
+ * Layout for speed: the spheres are numbered body by body, their centres are kept as three
+ * arrays (x, y, z), their point Jacobians as J_c[(3 j + axis) S + s]; the proxy pairs of one
+ * exact pair form a block (every sphere of a body against every shape of an object, or every
+ * sphere of another body) evaluated by loops over the spheres that the compiler vectorizes;
+ * J is column-major (J[j P + i] = ∂d_i/∂q_j), so each column of a block is written contiguously.
  */
 #include <math.h>
 #include <string.h>
@@ -22,7 +28,7 @@ typedef struct {
     const double *placement;     /* n × 12: M_j */
     const double *axis;          /* n × 3: u_j, unit, in the frame after M_j */
     const int *revolute;         /* n: 1 revolute, 0 prismatic */
-    int n_spheres;               /* S */
+    int n_spheres;               /* S, numbered body by body */
     const int *sphere_joint;     /* S: frame 0 … n */
     const double *sphere_center; /* S × 3, in that frame */
     const double *sphere_radius; /* S */
@@ -38,10 +44,9 @@ typedef struct {
     const int *pair_a;           /* P: sphere */
     const int *pair_b;           /* P: solid (world pair) or sphere (self pair) */
     const int *pair_self;        /* P: 0 world, 1 self */
-    const int *pair_rows;        /* P × 3: sphere s, lo, hi: ∂d/∂q_j = ± nᵀ J_c(s)[:, j] for lo ≤ j < hi, else 0 */
-    const double *pair_sign;     /* P: that ± */
     int n_exact;                 /* E exact pairs */
-    const int *exact_proxy;      /* E + 1: its proxy pairs are exact_proxy[e] … exact_proxy[e+1] − 1 */
+    const int *exact_block;      /* E × 5: self, spheres a0 … a1 − 1, then solids (world) or spheres (self) b0 … b1 − 1 */
+    const int *exact_proxy;      /* E + 1: its proxy pairs are exact_proxy[e] … exact_proxy[e+1] − 1, a-major */
     const int *exact_test;       /* E + 1: its witness tests, likewise */
     const int *test_cloud;       /* the point cloud tested */
     const int *test_solid;       /* against this solid */
@@ -59,9 +64,13 @@ typedef struct {
 typedef struct {
     double *R, *p;   /* (n + 1) × 9, × 3: the frames T_j */
     double *w, *o;   /* n × 3: joint axis and origin in the base frame */
-    double *c;       /* S × 3: sphere centres */
-    double *Jc;      /* S × 3 × n: point Jacobians of the centres */
+    double *c;       /* 3 × S: sphere centres, x then y then z */
+    double *Jc;      /* 3 n × S: ∂c/∂q_j of sphere s at Jc[(3 j + axis) S + s] */
     double *solid;   /* K × 12: solid poses in the base frame */
+    double *x;       /* 3 × S: a block's centres in a solid's frame */
+    double *g;       /* 3 × S: a block's normals */
+    double *phi;     /* S: a block's φ */
+    double *d;       /* P: every proxy distance (the screens) */
     double *pts;     /* witness points in the base frame */
     double *stamp;   /* C: how many of the cloud's points are in pts for this q */
 } Work;
@@ -69,8 +78,7 @@ typedef struct {
 int cd_work_size(const Model *m)
 {
     int n = m->n, S = m->n_spheres, K = m->n_solids, C = m->n_clouds;
-    int npts = m->cloud_points[C];
-    return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 3 * npts + C;
+    return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C;
 }
 
 static Work layout(const Model *m, double *buf)
@@ -84,7 +92,11 @@ static Work layout(const Model *m, double *buf)
     w.c = w.o + 3 * n;
     w.Jc = w.c + 3 * S;
     w.solid = w.Jc + 3 * S * n;
-    w.pts = w.solid + 12 * K;
+    w.x = w.solid + 12 * K;
+    w.g = w.x + 3 * S;
+    w.phi = w.g + 3 * S;
+    w.d = w.phi + S;
+    w.pts = w.d + m->n_pairs;
     w.stamp = w.pts + 3 * m->cloud_points[m->n_clouds];
     return w;
 }
@@ -129,7 +141,7 @@ static inline void place(const double *R, const double *p, const double *x, doub
    solid_frame); the witness points are placed lazily (points_of). */
 static void kinematics(const Model *m, const double *q, Work *w, int jac, int solids)
 {
-    int n = m->n;
+    int n = m->n, S = m->n_spheres;
     memset(w->R, 0, 9 * sizeof(double));
     w->R[0] = w->R[4] = w->R[8] = 1.0;
     w->p[0] = w->p[1] = w->p[2] = 0.0;
@@ -154,18 +166,21 @@ static void kinematics(const Model *m, const double *q, Work *w, int jac, int so
                 pn[r] = oj[r] + q[j] * wj[r];
         }
     }
-    for (int s = 0; s < m->n_spheres; s++) {
+    double *cx = w->c, *cy = w->c + S, *cz = w->c + 2 * S;
+    for (int s = 0; s < S; s++) {
         int js = m->sphere_joint[s];
-        double *c = w->c + 3 * s;
+        double c[3];
         place(w->R + 9 * js, w->p + 3 * js, m->sphere_center + 3 * s, c);
+        cx[s] = c[0];
+        cy[s] = c[1];
+        cz[s] = c[2];
         if (!jac)
             continue;
-        double *J = w->Jc + 3 * n * s; /* J[a·n + j] = ∂c_a/∂q_j */
         for (int j = 0; j < n; j++) {
             double col[3] = {0.0, 0.0, 0.0};
             if (j < js) {
                 const double *wj = w->w + 3 * j, *oj = w->o + 3 * j;
-                if (m->revolute[j]) { /* w_j × (c − o_j) */
+                if (m->revolute[j]) { /* u_j × (c − o_j) */
                     double r[3] = {c[0] - oj[0], c[1] - oj[1], c[2] - oj[2]};
                     col[0] = wj[1] * r[2] - wj[2] * r[1];
                     col[1] = wj[2] * r[0] - wj[0] * r[2];
@@ -176,9 +191,8 @@ static void kinematics(const Model *m, const double *q, Work *w, int jac, int so
                     col[2] = wj[2];
                 }
             }
-            J[j] = col[0];
-            J[n + j] = col[1];
-            J[2 * n + j] = col[2];
+            for (int a = 0; a < 3; a++)
+                w->Jc[(long)(3 * j + a) * S + s] = col[a];
         }
     }
     for (int k = 0; solids && k < m->n_solids; k++) {
@@ -192,6 +206,12 @@ static void kinematics(const Model *m, const double *q, Work *w, int jac, int so
     }
     for (int b = 0; b < m->n_clouds; b++)
         w->stamp[b] = 0.0;
+}
+
+/* The pose of solid k in the base frame: its own for the world's (frame 0), else as placed. */
+static inline const double *solid_frame(const Model *m, const Work *w, int k)
+{
+    return m->solid_joint[k] ? w->solid + 12 * k : m->solid_pose + 12 * k;
 }
 
 /* The first count witness points of cloud b in the base frame (placed once per q). */
@@ -387,78 +407,223 @@ static inline __attribute__((always_inline)) double point_distance(const Model *
     }
 }
 
-/* row[j] = ± gᵀ J_c(s)[:, j] for lo ≤ j < hi; the other entries of the row are left as they
-   are (the caller passes a zeroed J: the derivative is 0 there). */
-static inline void normal_row(int n, const double *restrict Js, const double *g, double sign, int lo, int hi,
-                              double *restrict row)
-{
-    double g0 = sign * g[0], g1 = sign * g[1], g2 = sign * g[2];
-    const double *restrict J0 = Js, *restrict J1 = Js + n, *restrict J2 = Js + 2 * n;
-    for (int j = lo; j < hi; j++)
-        row[j] = g0 * J0[j] + g1 * J1[j] + g2 * J2[j];
-}
+/* -- the blocks: the proxy pairs of one exact pair, vectorized over spheres ------------------- */
 
-/* The pose of solid k in the base frame: its own for the world's (frame 0), else as placed. */
-static inline const double *solid_frame(const Model *m, const Work *w, int k)
+/* φ and its unit gradient (solid frame) of the points (x, y, z)[s], s < count, for a solid of
+   a primitive kind (not HULL), branch-free so that the loop vectorizes; the choices on the
+   kinks are point_distance's. */
+static void primitive_loop(int kind, const double *h, int count, const double *restrict x, const double *restrict y,
+                           const double *restrict z, double *restrict phi, double *restrict gx, double *restrict gy,
+                           double *restrict gz)
 {
-    return m->solid_joint[k] ? w->solid + 12 * k : m->solid_pose + 12 * k;
-}
-
-/* Proxy pair i: its signed distance, and (when row) its Jacobian row (n), from its plan
-   (pair_rows, pair_sign). A self pair's row is 0 for the joints below both spheres (they move
-   the pair rigidly: gᵀ (u × (c_s − c_t)) = 0 for g along c_s − c_t) and for those above both;
-   between, only the higher sphere moves. */
-static inline __attribute__((always_inline)) double pair_distance(const Model *m, const Work *w, int i, double *row)
-{
-    int a = m->pair_a[i], b = m->pair_b[i];
-    const double *ca = w->c + 3 * a;
-    double g[3], d;
-    if (m->pair_self[i]) {
-        const double *cb = w->c + 3 * b;
-        double v[3] = {ca[0] - cb[0], ca[1] - cb[1], ca[2] - cb[2]};
-        double r = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-        if (r > 0.0) {
-            double inv = 1.0 / r;
-            g[0] = v[0] * inv;
-            g[1] = v[1] * inv;
-            g[2] = v[2] * inv;
-        } else { /* coincident centres: the base frame's z axis, one of the one-sided normals */
-            g[0] = g[1] = 0.0;
-            g[2] = 1.0;
+    switch (kind) {
+    case BOX:
+        for (int s = 0; s < count; s++) {
+            double sx = x[s] < 0.0 ? -1.0 : 1.0, sy = y[s] < 0.0 ? -1.0 : 1.0, sz = z[s] < 0.0 ? -1.0 : 1.0;
+            double ex = fabs(x[s]) - h[0], ey = fabs(y[s]) - h[1], ez = fabs(z[s]) - h[2];
+            double ox = ex > 0.0 ? ex : 0.0, oy = ey > 0.0 ? ey : 0.0, oz = ez > 0.0 ? ez : 0.0;
+            double out = sqrt(ox * ox + oy * oy + oz * oz);
+            int fx = ex >= ey && ex >= ez, fy = !fx && ey >= ez, fz = !fx && !fy;
+            double worst = fx ? ex : (fy ? ey : ez);
+            int outside = worst > 0.0;
+            double inv = 1.0 / (outside ? out : 1.0);
+            phi[s] = outside ? out : worst;
+            gx[s] = outside ? sx * ox * inv : (fx ? sx : 0.0);
+            gy[s] = outside ? sy * oy * inv : (fy ? sy : 0.0);
+            gz[s] = outside ? sz * oz * inv : (fz ? sz : 0.0);
         }
+        break;
+    case SPHERE:
+        for (int s = 0; s < count; s++) {
+            double r = sqrt(x[s] * x[s] + y[s] * y[s] + z[s] * z[s]), inv = 1.0 / (r > 0.0 ? r : 1.0);
+            phi[s] = r - h[0];
+            gx[s] = r > 0.0 ? x[s] * inv : 1.0;
+            gy[s] = y[s] * inv;
+            gz[s] = z[s] * inv;
+        }
+        break;
+    case CYLINDER:
+        for (int s = 0; s < count; s++) {
+            double rho = sqrt(x[s] * x[s] + y[s] * y[s]), irho = 1.0 / (rho > 0.0 ? rho : 1.0);
+            double ux = rho > 0.0 ? x[s] * irho : 1.0, uy = y[s] * irho, sz = z[s] < 0.0 ? -1.0 : 1.0;
+            double er = rho - h[0], ez = fabs(z[s]) - h[1];
+            double a = er > 0.0 ? er : 0.0, b = ez > 0.0 ? ez : 0.0, out = sqrt(a * a + b * b);
+            int outside = er > 0.0 || ez > 0.0, side = er >= ez;
+            double inv = 1.0 / (outside ? out : 1.0);
+            phi[s] = outside ? out : (side ? er : ez);
+            gx[s] = outside ? a * ux * inv : (side ? ux : 0.0);
+            gy[s] = outside ? a * uy * inv : (side ? uy : 0.0);
+            gz[s] = outside ? sz * b * inv : (side ? 0.0 : sz);
+        }
+        break;
+    default: /* CAPSULE */
+        for (int s = 0; s < count; s++) {
+            double zc = z[s] > h[1] ? h[1] : (z[s] < -h[1] ? -h[1] : z[s]), vz = z[s] - zc;
+            double r = sqrt(x[s] * x[s] + y[s] * y[s] + vz * vz), inv = 1.0 / (r > 0.0 ? r : 1.0);
+            phi[s] = r - h[0];
+            gx[s] = r > 0.0 ? x[s] * inv : 1.0;
+            gy[s] = y[s] * inv;
+            gz[s] = vz * inv;
+        }
+    }
+}
+
+/* World block e (spheres a0 … a1 − 1 against solids b0 … b1 − 1): d at rows exact_proxy[e] +
+   (s − a0)·(b1 − b0) + (k − b0), and (when J) their Jacobian columns j < the body's joint. */
+static void world_block(const Model *m, Work *w, int e, double *d, double *J, int P)
+{
+    const int *B = m->exact_block + 5 * e;
+    int a0 = B[1], count = B[2] - B[1], k0 = B[3], nk = B[4] - B[3], row0 = m->exact_proxy[e];
+    int S = m->n_spheres, joint = m->sphere_joint[a0];
+    const double *cx = w->c + a0, *cy = w->c + S + a0, *cz = w->c + 2 * S + a0, *r = m->sphere_radius + a0;
+    double *lx = w->x, *ly = w->x + S, *lz = w->x + 2 * S; /* centres in the solid's frame */
+    double *gx = w->g, *gy = w->g + S, *gz = w->g + 2 * S; /* normals: solid's frame, then base */
+    double *phi = w->phi;
+    for (int k = k0; k < k0 + nk; k++) {
+        const double *T = solid_frame(m, w, k);
+        for (int s = 0; s < count; s++) { /* x = Rᵀ (c − t) */
+            double vx = cx[s] - T[9], vy = cy[s] - T[10], vz = cz[s] - T[11];
+            lx[s] = T[0] * vx + T[3] * vy + T[6] * vz;
+            ly[s] = T[1] * vx + T[4] * vy + T[7] * vz;
+            lz[s] = T[2] * vx + T[5] * vy + T[8] * vz;
+        }
+        if (m->solid_kind[k] == HULL) {
+            for (int s = 0; s < count; s++) {
+                double x[3] = {lx[s], ly[s], lz[s]}, g[3];
+                phi[s] = point_distance(m, k, x, g);
+                gx[s] = g[0];
+                gy[s] = g[1];
+                gz[s] = g[2];
+            }
+        } else {
+            primitive_loop(m->solid_kind[k], m->solid_dims + 3 * k, count, lx, ly, lz, phi, gx, gy, gz);
+        }
+        double *dk = d + row0 + (k - k0);
+        for (int s = 0; s < count; s++)
+            dk[(long)s * nk] = phi[s] - r[s];
+        if (!J)
+            continue;
+        for (int s = 0; s < count; s++) { /* the normal in the base frame: R g */
+            double ux = gx[s], uy = gy[s], uz = gz[s];
+            gx[s] = T[0] * ux + T[1] * uy + T[2] * uz;
+            gy[s] = T[3] * ux + T[4] * uy + T[5] * uz;
+            gz[s] = T[6] * ux + T[7] * uy + T[8] * uz;
+        }
+        for (int j = 0; j < joint; j++) {
+            const double *Jx = w->Jc + (long)(3 * j) * S + a0, *Jy = Jx + S, *Jz = Jy + S;
+            double *col = J + (long)j * P + row0 + (k - k0);
+            for (int s = 0; s < count; s++)
+                col[(long)s * nk] = gx[s] * Jx[s] + gy[s] * Jy[s] + gz[s] * Jz[s];
+        }
+    }
+}
+
+/* Self block e (spheres a0 … a1 − 1 against spheres b0 … b1 − 1): d = ‖c_s − c_t‖ − r_s − r_t at
+   rows exact_proxy[e] + (s − a0)·(b1 − b0) + (t − b0); J columns between the two joints (below
+   both, the pair moves rigidly: gᵀ (u × (c_s − c_t)) = 0 for g along c_s − c_t; above both, 0):
+   only the sphere on the higher joint moves there. */
+static void self_block(const Model *m, Work *w, int e, double *d, double *J, int P)
+{
+    const int *B = m->exact_block + 5 * e;
+    int a0 = B[1], a1 = B[2], b0 = B[3], count = B[4] - B[3], row = m->exact_proxy[e];
+    int S = m->n_spheres, ja = m->sphere_joint[a0], jb = m->sphere_joint[b0];
+    int lo = ja < jb ? ja : jb, hi = ja < jb ? jb : ja;
+    const double *cx = w->c, *cy = w->c + S, *cz = w->c + 2 * S, *rad = m->sphere_radius;
+    const double *bx = cx + b0, *by = cy + b0, *bz = cz + b0, *rb = rad + b0;
+    double *gx = w->g, *gy = w->g + S, *gz = w->g + 2 * S;
+    for (int s = a0; s < a1; s++, row += count) {
+        double sx = cx[s], sy = cy[s], sz = cz[s], rs = rad[s];
+        double *ds = d + row;
+        for (int t = 0; t < count; t++) {
+            double vx = sx - bx[t], vy = sy - by[t], vz = sz - bz[t];
+            double r = sqrt(vx * vx + vy * vy + vz * vz), inv = 1.0 / (r > 0.0 ? r : 1.0);
+            ds[t] = r - rs - rb[t];
+            gx[t] = vx * inv; /* coincident centres: the base frame's z axis, a one-sided normal */
+            gy[t] = vy * inv;
+            gz[t] = r > 0.0 ? vz * inv : 1.0;
+        }
+        if (!J)
+            continue;
+        for (int j = lo; j < hi; j++) {
+            double *col = J + (long)j * P + row;
+            const double *Jx = w->Jc + (long)(3 * j) * S, *Jy = Jx + S, *Jz = Jy + S;
+            if (ja > jb) { /* s moves: + nᵀ J_c(s) */
+                double jx = Jx[s], jy = Jy[s], jz = Jz[s];
+                for (int t = 0; t < count; t++)
+                    col[t] = gx[t] * jx + gy[t] * jy + gz[t] * jz;
+            } else { /* t moves: − nᵀ J_c(t) */
+                const double *tx = Jx + b0, *ty = Jy + b0, *tz = Jz + b0;
+                for (int t = 0; t < count; t++)
+                    col[t] = -(gx[t] * tx[t] + gy[t] * ty[t] + gz[t] * tz[t]);
+            }
+        }
+    }
+}
+
+static void all_pairs(const Model *m, Work *w, double *d, double *J)
+{
+    for (int e = 0; e < m->n_exact; e++) {
+        if (m->exact_block[5 * e])
+            self_block(m, w, e, d, J, m->n_pairs);
+        else
+            world_block(m, w, e, d, J, m->n_pairs);
+    }
+}
+
+/* One proxy pair i (the subsets of cd_distances): its signed distance, and (when J) its
+   Jacobian row at J[j·stride], as the blocks compute them. */
+static double pair_distance(const Model *m, const Work *w, int i, double *J, long stride)
+{
+    int a = m->pair_a[i], b = m->pair_b[i], S = m->n_spheres;
+    double ca[3] = {w->c[a], w->c[S + a], w->c[2 * S + a]}, g[3], d;
+    int lo = 0, hi = m->sphere_joint[a], src = a;
+    double sign = 1.0;
+    if (m->pair_self[i]) {
+        double v[3] = {ca[0] - w->c[b], ca[1] - w->c[S + b], ca[2] - w->c[2 * S + b]};
+        double r = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), inv = 1.0 / (r > 0.0 ? r : 1.0);
+        g[0] = v[0] * inv;
+        g[1] = v[1] * inv;
+        g[2] = r > 0.0 ? v[2] * inv : 1.0;
         d = r - m->sphere_radius[a] - m->sphere_radius[b];
+        int jb = m->sphere_joint[b];
+        if (jb > hi) {
+            lo = hi;
+            hi = jb;
+            src = b;
+            sign = -1.0;
+        } else {
+            lo = jb;
+        }
     } else {
         const double *T = solid_frame(m, w, b);
         double rel[3] = {ca[0] - T[9], ca[1] - T[10], ca[2] - T[11]}, x[3], gl[3];
         mat_t_vec(T, rel, x);
-        d = point_distance(m, b, x, row ? gl : NULL) - m->sphere_radius[a];
-        if (row)
-            mat_vec(T, gl, g);
+        d = point_distance(m, b, x, gl) - m->sphere_radius[a];
+        mat_vec(T, gl, g);
     }
-    if (row) {
-        const int *plan = m->pair_rows + 3 * i;
-        normal_row(m->n, w->Jc + 3 * m->n * plan[0], g, m->pair_sign[i], plan[1], plan[2], row);
-    }
+    if (J)
+        for (int j = lo; j < hi; j++) {
+            const double *Jx = w->Jc + (long)(3 * j) * S;
+            J[j * stride] = sign * (g[0] * Jx[src] + g[1] * Jx[S + src] + g[2] * Jx[2 * S + src]);
+        }
     return d;
 }
 
-/* d (count) and J (count × n, row-major, zeroed by the caller; NULL: not wanted) of the proxy
-   pairs idx (NULL: all P, count ignored). Returns 0, or −1 when q is not finite or beyond
-   MAX_MAGNITUDE. */
+/* d (count) and J (count × n, column-major: J[j·count + k], zeroed by the caller; NULL: not
+   wanted) of the proxy pairs idx (NULL: all P in order, count ignored). Returns 0, or −1 when q
+   is not finite or beyond MAX_MAGNITUDE. */
 int cd_distances(const Model *m, const double *q, int count, const int *idx, double *d, double *J, double *buf)
 {
     if (bad_q(m->n, q))
         return -1;
     Work w = layout(m, buf);
     kinematics(m, q, &w, J != NULL, 0);
-    if (!idx)
-        count = m->n_pairs;
-    if (J)
-        for (int k = 0; k < count; k++)
-            d[k] = pair_distance(m, &w, idx ? idx[k] : k, J + (long)m->n * k);
-    else
-        for (int k = 0; k < count; k++)
-            d[k] = pair_distance(m, &w, idx ? idx[k] : k, NULL);
+    if (!idx) {
+        all_pairs(m, &w, d, J);
+        return 0;
+    }
+    for (int k = 0; k < count; k++)
+        d[k] = pair_distance(m, &w, idx[k], J ? J + k : NULL, count);
     return 0;
 }
 
@@ -517,16 +682,14 @@ static double witness_minimum(const Model *m, Work *w, int e, int inner_only, do
 static double proxy_minimum(const Model *m, const Work *w, int e)
 {
     double least = INFINITY;
-    for (int i = m->exact_proxy[e]; i < m->exact_proxy[e + 1]; i++) {
-        double d = pair_distance(m, w, i, NULL);
-        if (d < least)
-            least = d;
-    }
+    for (int i = m->exact_proxy[e]; i < m->exact_proxy[e + 1]; i++)
+        least = w->d[i] < least ? w->d[i] : least;
     return least;
 }
 
-/* The proven lower bound of exact pair e from the proxy: its proxy minimum, or less where a
-   point of one side lies inside the other side's solid (the spheres hold the surfaces only). */
+/* The proven lower bound of exact pair e from the proxy (w->d filled): its proxy minimum, or
+   less where a point of one side lies inside the other side's solid (the spheres may hold the
+   surfaces only). */
 static double pair_bound(const Model *m, Work *w, int e)
 {
     double low = proxy_minimum(m, w, e), inner = witness_minimum(m, w, e, 1, 0.0, -INFINITY);
@@ -536,6 +699,7 @@ static double pair_bound(const Model *m, Work *w, int e)
 static int screen(const Model *m, Work *w, double margin, int *cand, double *low, int *n_cand)
 {
     int found = 0;
+    all_pairs(m, w, w->d, NULL);
     for (int e = 0; e < m->n_exact; e++) {
         double least = proxy_minimum(m, w, e);
         int cleared = least >= margin;
@@ -562,14 +726,16 @@ int cd_pair_minima(const Model *m, const double *q, double *out, double *buf)
         return -1;
     Work w = layout(m, buf);
     kinematics(m, q, &w, 0, 1);
+    all_pairs(m, &w, w.d, NULL);
     for (int e = 0; e < m->n_exact; e++)
         out[e] = pair_bound(m, &w, e);
     return 0;
 }
 
 /* The collision screen at q: 0 every exact pair is cleared by the proxy (free), 1 a witness
-   point proves a contact, 2 undecided: the exact pairs the proxy does not clear, unproven, are
-   cand[0 … *n_cand − 1] with their proxy minima low[] (E each). −1: bad q. */
+   point proves a contact, 2 undecided: the exact pairs neither screen decides are
+   cand[0 … *n_cand − 1] with the least of their proxy and witness minima low[] (E each).
+   −1: bad q. */
 int cd_screen(const Model *m, const double *q, double margin, int *cand, double *low, int *n_cand, double *buf)
 {
     if (bad_q(m->n, q))

@@ -265,9 +265,8 @@ class _Model(ctypes.Structure):
         ("pair_a", _p),
         ("pair_b", _p),
         ("pair_self", _p),
-        ("pair_rows", _p),
-        ("pair_sign", _p),
         ("n_exact", _i),
+        ("exact_block", _p),
         ("exact_proxy", _p),
         ("exact_test", _p),
         ("test_cloud", _p),
@@ -299,13 +298,15 @@ class Layout:
     joints : sequence of planner.robots.JointAxis
         The arm's joints (``Arm.joints``): placement M_j (4, 4), unit axis u_j, revolute flag.
     sphere_joint, sphere_center, sphere_radius : (S,), (S, 3), (S,)
-        The proxy spheres: frame (0 … n), centre in that frame [m], radius [m].
+        The proxy spheres, numbered body by body (the spheres of a body are consecutive):
+        frame (0 … n), centre in that frame [m], radius [m].
     solids : sequence of Solid
-        The world's solids (frame 0), then the arm's exact solids (for the witness tests).
-    pairs : (P, 3) int
-        The proxy pairs: (self flag, sphere a, solid or sphere b), grouped by exact pair.
-    exact_proxy : (E + 1,) int
-        Exact pair e owns the proxy pairs ``exact_proxy[e] : exact_proxy[e + 1]``.
+        The world's solids (frame 0; an object's shapes consecutive), then the arm's exact
+        solids (for the witness tests).
+    blocks : (E, 5) int
+        One row per exact pair: (self, a0, a1, b0, b1): spheres a0 … a1 − 1 against solids
+        (world) or spheres (self) b0 … b1 − 1. Its proxy pairs are (s, b) for s, then b,
+        ascending; the pairs of block e follow those of block e − 1.
     tests : list of E lists of (cloud, solid, inner)
         The witness tests of each exact pair: the cloud's points against the solid; ``inner``
         tests also run where the proxy clears the pair (a cloud inside a solid whose surface
@@ -322,8 +323,7 @@ class Layout:
         sphere_center,
         sphere_radius,
         solids,
-        pairs,
-        exact_proxy,
+        blocks,
         tests,
         cloud_joint,
         clouds,
@@ -354,22 +354,19 @@ class Layout:
         self.solid_hull = _ints(hull)
         self.planes = _floats(np.vstack(planes), 4)
         self.triangles = _floats(np.vstack(triangles), 9)
-        pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 3)
+        blocks = np.asarray(blocks, dtype=np.int64).reshape(-1, 5)
+        rows = [
+            np.array([(own, a, b) for a in range(a0, a1) for b in range(b0, b1)], dtype=np.int64).reshape(
+                -1, 3
+            )
+            for own, a0, a1, b0, b1 in blocks.tolist()
+        ]
+        pairs = np.vstack([np.zeros((0, 3), dtype=np.int64), *rows])
         self.pair_self = _ints(pairs[:, 0])
         self.pair_a = _ints(pairs[:, 1])
         self.pair_b = _ints(pairs[:, 2])
-        ja = self.sphere_joint[self.pair_a]
-        jb = np.zeros_like(ja)
-        own = self.pair_self == 1
-        jb[own] = self.sphere_joint[self.pair_b[own]]
-        higher = ja >= jb
-        self.pair_rows = _ints(
-            np.column_stack(
-                [np.where(higher, self.pair_a, self.pair_b), np.minimum(ja, jb), np.maximum(ja, jb)]
-            ),
-        )
-        self.pair_sign = np.ascontiguousarray(np.where(higher, 1.0, -1.0))
-        self.exact_proxy = _ints(exact_proxy)
+        self.exact_block = _ints(blocks)
+        self.exact_proxy = _ints(np.cumsum([0] + [len(r) for r in rows]))
         starts = np.cumsum([0] + [len(t) for t in tests])
         flat = [tb for t in tests for tb in t]
         self.exact_test = _ints(starts)
@@ -383,7 +380,7 @@ class Layout:
         self.solid_ball = np.ascontiguousarray([_reach(s) for s in solids], dtype=float)
         self.points = _floats(np.vstack([np.zeros((0, 3)), *(p for p, _ in clouds)]), 3)
         self.n_pairs = int(pairs.shape[0])
-        self.n_exact = len(exact_proxy) - 1
+        self.n_exact = len(blocks)
         self.struct = _Model(
             self.n,
             self.placement.ctypes.data,
@@ -405,9 +402,8 @@ class Layout:
             self.pair_a.ctypes.data,
             self.pair_b.ctypes.data,
             self.pair_self.ctypes.data,
-            self.pair_rows.ctypes.data,
-            self.pair_sign.ctypes.data,
             self.n_exact,
+            self.exact_block.ctypes.data,
             self.exact_proxy.ctypes.data,
             self.exact_test.ctypes.data,
             self.test_cloud.ctypes.data,
@@ -591,7 +587,8 @@ def _solid_frames(layout: Layout, R: np.ndarray, p: np.ndarray) -> tuple[np.ndar
 def signed_distances(layout: Layout, q: np.ndarray, idx: np.ndarray | None = None, *, jacobian: bool = True):
     """Proxy distances d (m,) [m] and Jacobian J (m, n) (None without ``jacobian``) at q (n,).
 
-    ``idx`` selects proxy pairs (default: all P, in order). NumPy reference of ``cd_distances``.
+    ``idx`` selects proxy pairs (default: all P, in order). NumPy reference of ``cd_distances``;
+    J is column-major (Fortran order), as the kernel writes it.
     """
     R, p, c, Jc = kinematics(layout, q, jacobian=jacobian)
     Rk, pk = _solid_frames(layout, R, p)
@@ -617,7 +614,7 @@ def signed_distances(layout: Layout, q: np.ndarray, idx: np.ndarray | None = Non
     # The joints below both spheres of a self pair move it rigidly: those columns are exactly 0.
     below = np.minimum(layout.sphere_joint[a[ss]], layout.sphere_joint[b[ss]])
     J[ss] = np.where(np.arange(layout.n) < below[:, None], 0.0, J[ss])
-    return d, J
+    return d, np.asfortranarray(J)
 
 
 def _witness_minimum(layout, frames, e: int, *, inner_only: bool, reach: float, stop: float) -> float:
@@ -747,7 +744,7 @@ class Kernel:
         if self.lib is None:
             return None if self._bad(q) else signed_distances(layout, q, idx, jacobian=jacobian)
         d = np.empty(m)
-        J = np.zeros((m, layout.n)) if jacobian else None
+        J = np.zeros((m, layout.n), order="F") if jacobian else None
         code = self.lib.cd_distances(
             self._ref,
             q.ctypes.data,

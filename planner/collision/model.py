@@ -192,41 +192,45 @@ class CollisionModel:
             own = [distance.solid_of(s, joint) for s in bodies[i].shapes if s.kind != "mesh" or s.convex]
             body_solid[i] = list(range(len(solids), len(solids) + len(own)))
             solids += own
-        pairs: list[tuple[int, int, int]] = []
+        # the kernel numbers the spheres body by body: internal sphere i is proxy sphere order[i]
+        order = np.argsort(proxy.body, kind="stable")
+        first = np.searchsorted(proxy.body[order], np.arange(len(bodies) + 1))
+        blocks: list[tuple[int, int, int, int, int]] = []
         proxy_pairs: list[ProxyPair] = []
         records: list[ExactPair] = []
-        starts, tests = [0], []
+        tests = []
         for e, (kind, a, b) in enumerate(exact):
-            first = len(pairs)
+            start = len(proxy_pairs)
             if kind == "world":
-                for s in spheres_of[a]:
-                    for k, solid in enumerate(shape_solid[b]):
-                        pairs.append((0, s, solid))
-                        proxy_pairs.append(ProxyPair("world", int(s), b, k, e))
+                k0 = shape_solid[b][0]
+                blocks.append((0, first[a], first[a + 1], k0, k0 + len(shape_solid[b])))
+                proxy_pairs += [
+                    ProxyPair("world", int(s), b, k, e)
+                    for s in spheres_of[a]
+                    for k in range(len(shape_solid[b]))
+                ]
                 names = (bodies[a].name, objects[b][0])
                 tests.append(
                     [(a, k, False) for k in shape_solid[b] if solids[k].exact]
                     + [(c, k, True) for c in world_cloud[b] for k in body_solid[a]]
                 )
             else:
-                for s in spheres_of[a]:
-                    for t in spheres_of[b]:
-                        pairs.append((1, s, t))
-                        proxy_pairs.append(ProxyPair("self", int(s), int(t), 0, e))
+                blocks.append((1, first[a], first[a + 1], first[b], first[b + 1]))
+                proxy_pairs += [
+                    ProxyPair("self", int(s), int(t), 0, e) for s in spheres_of[a] for t in spheres_of[b]
+                ]
                 names = (bodies[a].name, bodies[b].name)
                 tests.append([(a, k, True) for k in body_solid[b]] + [(b, k, True) for k in body_solid[a]])
-            starts.append(len(pairs))
-            records.append(ExactPair(kind, a, b, names, range(first, len(pairs))))
+            records.append(ExactPair(kind, a, b, names, range(start, len(proxy_pairs))))
         self.pairs = tuple(records)
         self.proxy_pairs = tuple(proxy_pairs)
         layout = distance.Layout(
             self.arm.joints,
-            [bodies[i].joint for i in proxy.body],
-            proxy.centers,
-            proxy.radii,
+            [bodies[i].joint for i in proxy.body[order]],
+            proxy.centers[order],
+            proxy.radii[order],
             solids,
-            pairs,
-            starts,
+            blocks,
             tests,
             cloud_joint,
             clouds,
