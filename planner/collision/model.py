@@ -383,6 +383,7 @@ class CollisionModel:
         -------
         d : ndarray (P,) or (len(pairs),)
         J : ndarray (P, n) or (len(pairs), n)
+            Column-major (Fortran order: the kernel writes each column of a block contiguously).
         """
         q = self._q(q)
         idx = None if pairs is None else self._pair_index(pairs)
