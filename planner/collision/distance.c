@@ -414,7 +414,7 @@ static inline __attribute__((always_inline)) double point_distance(const Model *
    kinks are point_distance's. */
 static void primitive_loop(int kind, const double *h, int count, const double *restrict x, const double *restrict y,
                            const double *restrict z, double *restrict phi, double *restrict gx, double *restrict gy,
-                           double *restrict gz)
+                           double *restrict gz, int grad)
 {
     switch (kind) {
     case BOX:
@@ -428,18 +428,22 @@ static void primitive_loop(int kind, const double *h, int count, const double *r
             int outside = worst > 0.0;
             double inv = 1.0 / (outside ? out : 1.0);
             phi[s] = outside ? out : worst;
-            gx[s] = outside ? sx * ox * inv : (fx ? sx : 0.0);
-            gy[s] = outside ? sy * oy * inv : (fy ? sy : 0.0);
-            gz[s] = outside ? sz * oz * inv : (fz ? sz : 0.0);
+            if (grad) { /* loop-invariant: the compiler unswitches the loop */
+                gx[s] = outside ? sx * ox * inv : (fx ? sx : 0.0);
+                gy[s] = outside ? sy * oy * inv : (fy ? sy : 0.0);
+                gz[s] = outside ? sz * oz * inv : (fz ? sz : 0.0);
+            }
         }
         break;
     case SPHERE:
         for (int s = 0; s < count; s++) {
             double r = sqrt(x[s] * x[s] + y[s] * y[s] + z[s] * z[s]), inv = 1.0 / (r > 0.0 ? r : 1.0);
             phi[s] = r - h[0];
-            gx[s] = r > 0.0 ? x[s] * inv : 1.0;
-            gy[s] = y[s] * inv;
-            gz[s] = z[s] * inv;
+            if (grad) { /* loop-invariant: the compiler unswitches the loop */
+                gx[s] = r > 0.0 ? x[s] * inv : 1.0;
+                gy[s] = y[s] * inv;
+                gz[s] = z[s] * inv;
+            }
         }
         break;
     case CYLINDER:
@@ -451,9 +455,11 @@ static void primitive_loop(int kind, const double *h, int count, const double *r
             int outside = er > 0.0 || ez > 0.0, side = er >= ez;
             double inv = 1.0 / (outside ? out : 1.0);
             phi[s] = outside ? out : (side ? er : ez);
-            gx[s] = outside ? a * ux * inv : (side ? ux : 0.0);
-            gy[s] = outside ? a * uy * inv : (side ? uy : 0.0);
-            gz[s] = outside ? sz * b * inv : (side ? 0.0 : sz);
+            if (grad) { /* loop-invariant: the compiler unswitches the loop */
+                gx[s] = outside ? a * ux * inv : (side ? ux : 0.0);
+                gy[s] = outside ? a * uy * inv : (side ? uy : 0.0);
+                gz[s] = outside ? sz * b * inv : (side ? 0.0 : sz);
+            }
         }
         break;
     default: /* CAPSULE */
@@ -461,9 +467,11 @@ static void primitive_loop(int kind, const double *h, int count, const double *r
             double zc = z[s] > h[1] ? h[1] : (z[s] < -h[1] ? -h[1] : z[s]), vz = z[s] - zc;
             double r = sqrt(x[s] * x[s] + y[s] * y[s] + vz * vz), inv = 1.0 / (r > 0.0 ? r : 1.0);
             phi[s] = r - h[0];
-            gx[s] = r > 0.0 ? x[s] * inv : 1.0;
-            gy[s] = y[s] * inv;
-            gz[s] = vz * inv;
+            if (grad) { /* loop-invariant: the compiler unswitches the loop */
+                gx[s] = r > 0.0 ? x[s] * inv : 1.0;
+                gy[s] = y[s] * inv;
+                gz[s] = vz * inv;
+            }
         }
     }
 }
@@ -489,14 +497,14 @@ static void world_block(const Model *m, Work *w, int e, double *d, double *J, in
         }
         if (m->solid_kind[k] == HULL) {
             for (int s = 0; s < count; s++) {
-                double x[3] = {lx[s], ly[s], lz[s]}, g[3];
-                phi[s] = point_distance(m, k, x, g);
+                double x[3] = {lx[s], ly[s], lz[s]}, g[3] = {0.0, 0.0, 0.0};
+                phi[s] = point_distance(m, k, x, J ? g : NULL);
                 gx[s] = g[0];
                 gy[s] = g[1];
                 gz[s] = g[2];
             }
         } else {
-            primitive_loop(m->solid_kind[k], m->solid_dims + 3 * k, count, lx, ly, lz, phi, gx, gy, gz);
+            primitive_loop(m->solid_kind[k], m->solid_dims + 3 * k, count, lx, ly, lz, phi, gx, gy, gz, J != NULL);
         }
         double *dk = d + row0 + (k - k0);
         for (int s = 0; s < count; s++)
@@ -534,6 +542,13 @@ static void self_block(const Model *m, Work *w, int e, double *d, double *J, int
     for (int s = a0; s < a1; s++, row += count) {
         double sx = cx[s], sy = cy[s], sz = cz[s], rs = rad[s];
         double *ds = d + row;
+        if (!J) {
+            for (int t = 0; t < count; t++) {
+                double vx = sx - bx[t], vy = sy - by[t], vz = sz - bz[t];
+                ds[t] = sqrt(vx * vx + vy * vy + vz * vz) - rs - rb[t];
+            }
+            continue;
+        }
         for (int t = 0; t < count; t++) {
             double vx = sx - bx[t], vy = sy - by[t], vz = sz - bz[t];
             double r = sqrt(vx * vx + vy * vy + vz * vz), inv = 1.0 / (r > 0.0 ? r : 1.0);
@@ -542,8 +557,6 @@ static void self_block(const Model *m, Work *w, int e, double *d, double *J, int
             gy[t] = vy * inv;
             gz[t] = r > 0.0 ? vz * inv : 1.0;
         }
-        if (!J)
-            continue;
         for (int j = lo; j < hi; j++) {
             double *col = J + (long)j * P + row;
             const double *Jx = w->Jc + (long)(3 * j) * S, *Jy = Jx + S, *Jz = Jy + S;
