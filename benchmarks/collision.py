@@ -13,7 +13,8 @@ configurations go through every method, in the same run:
   contact) on the meshes, the check ``in_collision`` answers;
 * pyroboplan 1.3 (``calculate_collision_vector_and_jacobians`` after ``computeDistances``, every
   pair) and pink 4.4 (``Configuration.update`` + ``SelfCollisionBarrier`` value and Jacobian of
-  every pair) on the mesh model, where they are installed (bench-only peers).
+  every pair) on the mesh model, where they are installed (bench-only peers: ``pip install
+  --no-deps pin-pink pyroboplan``).
 
 Times are medians of per-call wall times (time.perf_counter), one core; the machine's load
 average is written before and after. The run also checks that ``in_collision`` agrees with the
@@ -179,6 +180,7 @@ def bench(scenario: str, configs: int, batch: int, seed: int) -> dict:
     Q = rng.uniform(cm.arm.lower, cm.arm.upper, size=(configs, 7))
     QB = rng.uniform(cm.arm.lower, cm.arm.upper, size=(batch, 7))
     row = {"scenario": scenario, "objects": len(sc.objects), "exact pairs": len(cm.pairs)}
+    row["spheres"] = f"{len(cm.arm.geometry.proxy)} ({cm.arm.geometry.proxy.source})"
     row["P own"], row["P 59"] = len(cm.proxy_pairs), len(cs.proxy_pairs)
     for m in (cm, cs):  # warm up (first calls load libraries)
         m.signed_distances(Q[0])
@@ -194,7 +196,8 @@ def bench(scenario: str, configs: int, batch: int, seed: int) -> dict:
     bvh = peer_model(cm, "bvh")
     hull = peer_model(cm, "hull")
     model, data, g, gd = bvh
-    row["coal dist meshes"] = median_us(lambda q: pin.computeDistances(*bvh, q), Q)
+    few = Q[: max(50, configs // 10)]  # the slow peers: a tenth of the configurations
+    row["coal dist meshes"] = median_us(lambda q: pin.computeDistances(*bvh, q), few)
     row["coal dist hulls"] = median_us(lambda q: pin.computeDistances(*hull, q), Q)
     row["coal collide meshes"] = median_us(lambda q: pin.computeCollisions(*bvh, q, True), Q)
     truth = np.array([pin.computeCollisions(model, data, g, gd, q, True) for q in QB[:2000]])
@@ -202,7 +205,7 @@ def bench(scenario: str, configs: int, batch: int, seed: int) -> dict:
     row["in collision"] = float(np.mean(verdicts))
     for name, make in (("pyroboplan", pyroboplan_fn), ("pink", pink_fn)):
         fn = make(model, data, g, gd)
-        row[name] = None if fn is None else median_us(fn, Q[: max(50, configs // 10)])
+        row[name] = None if fn is None else median_us(fn, few)
     return row
 
 
@@ -227,7 +230,10 @@ def main() -> None:
         f"`python benchmarks/collision.py --configs {args.configs} --batch {args.batch}`: the first scene of "
         "each scenario, the same seeded random in-limit configurations for every method, one process, "
         "one core. "
-        "Times are medians per call [µs]; `batch` is configurations per second of `in_collision_batch`.",
+        "Times are medians per call [µs]; `batch` is configurations per second of `in_collision_batch`. "
+        f"The arm's own proxy: {rows[0]['spheres']} spheres; `59`: the spheres of panda_spherized.urdf "
+        "(not conservative: timings only). The slow peers (mesh `computeDistances`, pyroboplan, pink) "
+        f"ran on the first {max(50, args.configs // 10)} configurations.",
         "",
         "| scenario | objects | exact pairs | proxy pairs (own / 59) | signed_distances own "
         "| signed_distances 59 | in_collision | batch [1/s] | clearance | pair_lower_bounds | in collision "

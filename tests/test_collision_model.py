@@ -234,9 +234,7 @@ def _pair_distance(cm: CollisionModel, e: int, q) -> float:
     )
     best = np.inf
     req = coal.DistanceRequest()
-    req.gjk_convergence_criterion = coal.GJKConvergenceCriterion.DualityGap
-    req.gjk_convergence_criterion_type = coal.GJKConvergenceCriterionType.Absolute
-    req.gjk_tolerance = 1e-10
+    req.gjk_tolerance = 1e-10  # relative: the distance to ~1e-10 of itself
     for sa, Ta in left:
         for sb, Tb in right:
             T1, T2 = coal.Transform3s(Ta[:3, :3], Ta[:3, 3]), coal.Transform3s(Tb[:3, :3], Tb[:3, 3])
@@ -404,3 +402,35 @@ def test_casadi_function_values_jacobian_and_an_ipopt_solve():
     assert dq.min() >= 0.02 - 1e-6
     assert dq.min() <= 0.02 + 1e-4  # the wall is in the way: the constraint is active
     assert np.linalg.norm(q - goal) > 0.05
+
+
+def test_links_touching_within_micrometres_are_a_contact():
+    """link5 and link7 meet at this q (an LP finds no plane separating their convex meshes).
+
+    coal's absolute duality-gap GJK criterion called them 0.23 µm apart (143 µm with its
+    tolerance at 1e-6); the exact model's relative criterion finds the contact.
+    """
+    from scipy.optimize import linprog
+
+    q = np.array([-0.16138026047342358, -0.676327077413825, 2.9184124480564644, -2.7793900322572807,
+                  -1.920871341085899, 0.07104441794244586, 0.5121437393217594])  # fmt: skip
+    cm = model("bookshelf_thin_panda", "own")
+    bodies = cm.arm.geometry.bodies
+    data = cm.arm.model.createData()
+    pin.forwardKinematics(cm.arm.model, data, q)
+
+    def world(i):
+        (s,) = bodies[i].shapes
+        T = data.oMi[bodies[i].joint].homogeneous @ s.pose
+        return s.vertices @ T[:3, :3].T + T[:3, 3]
+
+    V5, V7 = world(5), world(7)
+    # a plane n·x = b with V5 on one side and V7 on the other, by a margin t ≤ 1: t = 0 at best
+    A = [[*(-v), 1.0, 1.0] for v in V5] + [[*v, -1.0, 1.0] for v in V7]
+    lp = linprog(
+        [0, 0, 0, 0, -1], A_ub=A, b_ub=np.zeros(len(A)), bounds=[(-1, 1)] * 3 + [(None, None), (None, 1)]
+    )
+    assert lp.status == 0 and -lp.fun < 1e-9
+    assert cm.in_collision(q)
+    (e,) = [i for i, p in enumerate(cm.pairs) if p.names == ("panda_link5", "panda_link7")]
+    assert cm.pair_lower_bounds(q, threshold=np.inf)[e] <= 0.0

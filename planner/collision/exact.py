@@ -10,9 +10,10 @@ the set of coal pairs between their shapes.
 
 Contact means "distance < margin": every coal collision request carries the margin as its
 ``security_margin``. Distances come from coal's ``computeDistance`` (negative in penetration
-for convex pairs), GJK run until its duality gap is below :data:`GJK_TOLERANCE` [m] (absolute):
-the lower bounds of :meth:`~planner.collision.CollisionModel.pair_lower_bounds` subtract
-:data:`DISTANCE_TOL`, a thousand times more.
+for convex pairs), GJK run to a relative tolerance :data:`GJK_TOLERANCE` (the returned distance
+d is within GJK_TOLERANCE·d of the truth): the lower bounds of
+:meth:`~planner.collision.CollisionModel.pair_lower_bounds` subtract :data:`DISTANCE_TOL`, more
+than that for any distance below 1 km.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from planner.collision.shapes import Shape
 
 __all__ = ["ExactModel", "coal_geometry", "GJK_TOLERANCE", "DISTANCE_TOL"]
 
-#: coal's GJK (absolute duality gap) and EPA tolerance [m], set on every request.
+#: coal's GJK (relative) and EPA tolerance, set on every request.
 GJK_TOLERANCE = 1e-9
 #: [m] what an exact distance may exceed the truth by: the lower bounds subtract it.
 DISTANCE_TOL = 1e-6
@@ -116,10 +117,12 @@ class ExactModel:
         self.geometry_model = gm
         self.geometry_data = pin.GeometryData(gm)
         for req in [*self.geometry_data.collisionRequests, *self.geometry_data.distanceRequests]:
-            # GJK stops when its duality gap (an upper minus a lower bound of the distance) is
-            # below GJK_TOLERANCE, in metres
-            req.gjk_convergence_criterion = coal.GJKConvergenceCriterion.DualityGap
-            req.gjk_convergence_criterion_type = coal.GJKConvergenceCriterionType.Absolute
+            # GJK stops when ‖v‖² − v·w ≤ GJK_TOLERANCE ‖v‖² (v the nearest point of its simplex,
+            # w the support point along −v): the true distance is then ≥ (1 − GJK_TOLERANCE)·‖v‖.
+            # (coal 3.0.3's absolute duality-gap criterion is not safe: it returned 143 µm for two
+            # touching Panda links with a tolerance of 1e-6.)
+            req.gjk_convergence_criterion = coal.GJKConvergenceCriterion.Default
+            req.gjk_convergence_criterion_type = coal.GJKConvergenceCriterionType.Relative
             req.gjk_tolerance = GJK_TOLERANCE
             req.epa_tolerance = GJK_TOLERANCE
         for req in self.geometry_data.collisionRequests:
