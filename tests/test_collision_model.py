@@ -163,6 +163,18 @@ def test_batch_single_and_python_kernel_agree():
     assert cm.in_collision_batch(np.zeros((0, 7))).shape == (0,)
 
 
+def test_a_model_pickles_as_its_arm_scene_and_margin():
+    import pickle
+
+    cm = model("box_panda", "spherized", 0.01)
+    other = pickle.loads(pickle.dumps(cm))
+    assert other.margin == 0.01 and len(other.pairs) == len(cm.pairs)
+    for q in configurations(cm.arm, 5, 29):
+        for a, b in zip(cm.signed_distances(q), other.signed_distances(q), strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert cm.in_collision(q) == other.in_collision(q)
+
+
 def test_margin_means_exact_distance_below_it():
     """in_collision with margin m is clearance < m (configurations spread around contact)."""
     m = 0.03

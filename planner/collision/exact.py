@@ -128,7 +128,6 @@ class ExactModel:
         for req in self.geometry_data.collisionRequests:
             req.security_margin = float(margin)
             req.enable_contact = False
-        self._coal_version = coal.__version__
 
     def place(self, q: np.ndarray) -> None:
         """Place every geometry at configuration q (n,) (checked by the caller)."""

@@ -121,7 +121,8 @@ class CollisionModel:
 
     Notes
     -----
-    Not thread-safe: the model keeps one workspace (share it across processes, not threads).
+    Not thread-safe: the model keeps one workspace; use one per thread. It pickles as its arm,
+    scene and margin (rebuilt on the other side), so it can be sent to worker processes.
     """
 
     def __init__(self, arm, scene=None, *, margin: float = 0.0):
@@ -238,6 +239,10 @@ class CollisionModel:
         self.kernel = distance.Kernel(layout, distance.library())
         self._callbacks: list = []
         self.exact = ExactModel(self.arm, bodies, objects, exact, margin=self.margin)
+
+    def __reduce__(self):
+        """Pickle as (arm, scene, margin): rebuilt on unpickling (the kernel holds raw pointers)."""
+        return (_rebuild, (self.arm, self.scene, self.margin))
 
     def __repr__(self) -> str:
         """Return a one-line summary: the arm, the pair counts, the margin."""
@@ -410,6 +415,10 @@ class CollisionModel:
         """Certify a motion's clearance: :func:`planner.collision.certificate.certify` (self, ...)."""
         certificate = importlib.import_module("planner.collision.certificate")
         return certificate.certify(self, trajectory, **options)
+
+
+def _rebuild(arm, scene, margin: float) -> CollisionModel:
+    return CollisionModel(arm, scene, margin=margin)
 
 
 def _distance_callback(model: CollisionModel, name: str):
