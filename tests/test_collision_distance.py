@@ -380,7 +380,9 @@ def test_compiled_kernel_equals_the_numpy_reference(mixed):
         pytest.skip("no C compiler: the kernel runs its NumPy reference")
     ref = distance.Kernel(kernel.layout, None)
     statuses = set()
-    for q in configurations(mixed.arm, 60, 7):
+    many = configurations(mixed.arm, 3000, 70)
+    undecided = many[kernel.screen_batch(many, mixed.margin) == 2][:5]  # rare: on purpose
+    for q in [*configurations(mixed.arm, 60, 7), *undecided]:
         d, J = kernel.distances(q)
         dr, Jr = ref.distances(q)
         np.testing.assert_allclose(d, dr, atol=1e-13)
@@ -580,3 +582,65 @@ def test_sphere_centre_on_a_box_face_edge_and_inside_the_box():
         for v in rng.normal(size=(100, 3)):
             t = 1e-6
             assert cm.signed_distances(q0 + t * v)[0][0] - d0[0] >= t * J0[0] @ v - 1e-12, where
+
+
+# -- the separation certificate (GJK on the support functions) -----------------------------------
+
+
+def _shape_of(kind: str, rng, pose) -> Shape:
+    if kind == "mesh":
+        m = _convex_mesh(rng)
+        return Shape.mesh(m.vertices, m.faces, pose=pose, convex=True)
+    return {
+        "box": lambda: Shape.box(0.12, 0.08, 0.2, pose=pose),
+        "sphere": lambda: Shape.sphere(0.07, pose=pose),
+        "cylinder": lambda: Shape.cylinder(0.05, 0.25, pose=pose),
+        "capsule": lambda: Shape.capsule(0.04, 0.2, pose=pose),
+    }[kind]()
+
+
+@pytest.mark.parametrize("kind", ["box", "sphere", "cylinder", "capsule", "mesh"])
+def test_separation_is_proven_where_it_says_so_and_found_where_clear(kind):
+    """separation() against coal's distance: 0 only when d ≥ margin, 1 only when d < margin.
+
+    A body of each kind on the chain's last joint against an object of each kind; the chain
+    swings the body through, near and away from the object.
+    """
+    from planner.collision.exact import coal_geometry
+
+    rng = np.random.default_rng(15)
+    margin = 0.01
+    tilt = _offset(_random_pose(rng), [0.05, 0.0, 0.1])
+    body = Body("b3", 3, (_shape_of(kind, rng, tilt),))
+    proxy = SphereProxy(np.array([0]), np.zeros((1, 3)), np.array([1.0]), np.zeros(1))  # never clears
+    arm = _chain_arm([body], proxy)
+    req = coal.DistanceRequest()
+    req.enable_signed_distance = True
+    req.gjk_tolerance = req.epa_tolerance = 1e-10
+    found = clear = proven = contact = 0
+    for other in ("box", "sphere", "cylinder", "capsule", "mesh"):
+        obj = _shape_of(other, rng, _offset(_random_pose(rng), [0.3, 0.0, 0.6]))
+        cm = CollisionModel(arm, Scene([SceneObject("o", (obj,))]), margin=margin)
+        layout = cm.kernel.layout
+        model, data = arm.model, arm.model.createData()
+        for q in rng.uniform(-1.5, 1.5, size=(60, 3)):
+            verdict = distance.separation(layout, distance._frames(layout, q), 0, margin)
+            pin.forwardKinematics(model, data, q)
+            T = data.oMi[3].homogeneous @ body.shapes[0].pose
+            d = coal.distance(
+                coal_geometry(body.shapes[0]),
+                coal.Transform3s(T[:3, :3], T[:3, 3]),
+                coal_geometry(obj),
+                coal.Transform3s(obj.pose[:3, :3], obj.pose[:3, 3]),
+                req,
+                coal.DistanceResult(),
+            )
+            assert verdict != 0 or d >= margin - 1e-7, (kind, other, q, d)
+            assert verdict != 1 or d < margin + 1e-7, (kind, other, q, d)
+            if d > margin + 1e-3:
+                clear += 1
+                found += verdict == 0
+            elif d < margin - 1e-3:
+                contact += 1
+                proven += verdict == 1
+    assert found >= 0.98 * clear and proven >= 0.98 * contact and clear > 50 and contact > 10

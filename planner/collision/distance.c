@@ -58,6 +58,15 @@ typedef struct {
     const double *cloud_ball;    /* C × 4: a ball holding the cloud, centre in its frame, radius */
     const double *solid_ball;    /* K: radius of a ball about the solid's origin holding it */
     const double *points;        /* × 3: witness points (points of the solid), in the cloud's frame */
+    int n_supports;              /* U: the shapes as support functions (GJK), the bodies' then the world's */
+    const int *supp_kind;        /* U: BOX, SPHERE, CYLINDER, CAPSULE, or HULL: the points below */
+    const int *supp_joint;       /* U: frame */
+    const double *supp_pose;     /* U × 12, in that frame */
+    const double *supp_dims;     /* U × 3, as solid_dims */
+    const int *supp_points;      /* U + 1: ranges into hull_points (HULL) */
+    const double *hull_points;   /* × 3: the vertices of each mesh's convex hull, in the shape's frame */
+    const int *exact_support;    /* E × 5: side a's supports a0 … a1 − 1, side b's b0 … b1 − 1, convex:
+                                    1 when each side is one exact convex solid (a contact is provable) */
 } Model;
 
 /* The workspace: offsets into one buffer of doubles. */
@@ -73,12 +82,17 @@ typedef struct {
     double *d;       /* P: every proxy distance (the screens) */
     double *pts;     /* witness points in the base frame */
     double *stamp;   /* C: how many of the cloud's points are in pts for this q */
+    double *supp;    /* U × 12: support shapes' poses in the base frame */
+    double *spts;    /* hull points in the base frame */
+    double *sstamp;  /* U: 1 when the support's pose and points are placed for this q */
 } Work;
 
 int cd_work_size(const Model *m)
 {
     int n = m->n, S = m->n_spheres, K = m->n_solids, C = m->n_clouds;
-    return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C;
+    int U = m->n_supports;
+    return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C +
+           12 * U + 3 * m->supp_points[U] + U;
 }
 
 static Work layout(const Model *m, double *buf)
@@ -98,6 +112,9 @@ static Work layout(const Model *m, double *buf)
     w.d = w.phi + S;
     w.pts = w.d + m->n_pairs;
     w.stamp = w.pts + 3 * m->cloud_points[m->n_clouds];
+    w.supp = w.stamp + m->n_clouds;
+    w.spts = w.supp + 12 * m->n_supports;
+    w.sstamp = w.spts + 3 * m->supp_points[m->n_supports];
     return w;
 }
 
@@ -206,6 +223,8 @@ static void kinematics(const Model *m, const double *q, Work *w, int jac, int so
     }
     for (int b = 0; b < m->n_clouds; b++)
         w->stamp[b] = 0.0;
+    for (int u = 0; u < m->n_supports; u++)
+        w->sstamp[u] = 0.0;
 }
 
 /* The pose of solid k in the base frame: its own for the world's (frame 0), else as placed. */
@@ -573,14 +592,12 @@ static void self_block(const Model *m, Work *w, int e, double *d, double *J, int
     }
 }
 
+static void block(const Model *m, Work *w, int e, double *d, double *J);
+
 static void all_pairs(const Model *m, Work *w, double *d, double *J)
 {
-    for (int e = 0; e < m->n_exact; e++) {
-        if (m->exact_block[5 * e])
-            self_block(m, w, e, d, J, m->n_pairs);
-        else
-            world_block(m, w, e, d, J, m->n_pairs);
-    }
+    for (int e = 0; e < m->n_exact; e++)
+        block(m, w, e, d, J);
 }
 
 /* One proxy pair i (the subsets of cd_distances): its signed distance, and (when J) its
@@ -692,6 +709,203 @@ static double witness_minimum(const Model *m, Work *w, int e, int inner_only, do
     return least;
 }
 
+/* -- a separation certificate for the undecided pairs (GJK on the support functions) ---------- */
+
+/* Place support shape u (its pose, and a hull's points) in the base frame, once per q. */
+static const double *support_frame(const Model *m, Work *w, int u)
+{
+    double *T = w->supp + 12 * u;
+    if (w->sstamp[u] == 0.0) {
+        int j = m->supp_joint[u];
+        const double *P = m->supp_pose + 12 * u;
+        mat_mat(w->R + 9 * j, P, T);
+        place(w->R + 9 * j, w->p + 3 * j, P + 9, T + 9);
+        for (int i = m->supp_points[u]; i < m->supp_points[u + 1]; i++)
+            place(T, T + 9, m->hull_points + 3 * i, w->spts + 3 * i);
+        w->sstamp[u] = 1.0;
+    }
+    return T;
+}
+
+/* The point of support shape u farthest along v (base frame): h_u(v) = max_{x ∈ u} v·x, exact. */
+static void support_point(const Model *m, Work *w, int u, const double *v, double *out)
+{
+    const double *T = support_frame(m, w, u), *h = m->supp_dims + 3 * u;
+    int kind = m->supp_kind[u];
+    if (kind == HULL) {
+        double best = -INFINITY;
+        for (int i = m->supp_points[u]; i < m->supp_points[u + 1]; i++) {
+            const double *x = w->spts + 3 * i;
+            double d = v[0] * x[0] + v[1] * x[1] + v[2] * x[2];
+            if (d > best) {
+                best = d;
+                memcpy(out, x, 3 * sizeof(double));
+            }
+        }
+        return;
+    }
+    double l[3], s[3] = {0.0, 0.0, 0.0};
+    mat_t_vec(T, v, l); /* the direction in the shape's frame */
+    double n = sqrt(l[0] * l[0] + l[1] * l[1] + l[2] * l[2]), nxy = sqrt(l[0] * l[0] + l[1] * l[1]);
+    double sz = l[2] < 0.0 ? -1.0 : 1.0;
+    if (kind == BOX) {
+        for (int a = 0; a < 3; a++)
+            s[a] = l[a] < 0.0 ? -h[a] : h[a];
+    } else if (kind == SPHERE) {
+        for (int a = 0; a < 3 && n > 0.0; a++)
+            s[a] = h[0] * l[a] / n;
+    } else if (kind == CYLINDER) {
+        if (nxy > 0.0) {
+            s[0] = h[0] * l[0] / nxy;
+            s[1] = h[0] * l[1] / nxy;
+        }
+        s[2] = sz * h[1];
+    } else { /* CAPSULE */
+        for (int a = 0; a < 3 && n > 0.0; a++)
+            s[a] = h[0] * l[a] / n;
+        s[2] += sz * h[1];
+    }
+    place(T, T + 9, s, out);
+}
+
+/* The support of a side (a union of shapes u0 … u1 − 1) along v. */
+static void side_support(const Model *m, Work *w, int u0, int u1, const double *v, double *out)
+{
+    double best = -INFINITY, x[3];
+    for (int u = u0; u < u1; u++) {
+        support_point(m, w, u, v, x);
+        double d = v[0] * x[0] + v[1] * x[1] + v[2] * x[2];
+        if (d > best) {
+            best = d;
+            memcpy(out, x, 3 * sizeof(double));
+        }
+    }
+}
+
+/* The point of the simplex W (k ≤ 4 points) nearest the origin; W is reduced to the points that
+   carry it. Returns 1 when the origin is inside a tetrahedron W (v = 0). */
+static int nearest_simplex(double W[4][3], int *k, double *v)
+{
+    static const double origin[3] = {0.0, 0.0, 0.0};
+    double best = INFINITY, cp[3], keep[4][3];
+    int kept = 0;
+    if (*k == 1) {
+        memcpy(v, W[0], 3 * sizeof(double));
+        return 0;
+    }
+    if (*k == 2) {
+        double d[3] = {W[1][0] - W[0][0], W[1][1] - W[0][1], W[1][2] - W[0][2]};
+        double dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        double t = dd > 0.0 ? -(W[0][0] * d[0] + W[0][1] * d[1] + W[0][2] * d[2]) / dd : 0.0;
+        if (t <= 0.0) {
+            *k = 1;
+        } else if (t >= 1.0) {
+            memcpy(W[0], W[1], 3 * sizeof(double));
+            *k = 1;
+        }
+        t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+        for (int a = 0; a < 3; a++)
+            v[a] = W[0][a] + t * (*k == 2 ? d[a] : 0.0);
+        return 0;
+    }
+    /* a triangle, or the faces of a tetrahedron: the nearest face; which points carry its
+       nearest point is read back from the distances to the face's points and edges */
+    static const int faces[4][3] = {{0, 1, 2}, {0, 1, 3}, {0, 2, 3}, {1, 2, 3}};
+    int nf = *k == 3 ? 1 : 4;
+    if (*k == 4) { /* inside the tetrahedron: every face separates the origin from the fourth point */
+        int inside = 1;
+        for (int f = 0; f < 4 && inside; f++) {
+            const double *a = W[faces[f][0]], *b = W[faces[f][1]], *c = W[faces[f][2]], *o = W[6 - faces[f][0] - faces[f][1] - faces[f][2]];
+            double n[3] = {(b[1] - a[1]) * (c[2] - a[2]) - (b[2] - a[2]) * (c[1] - a[1]),
+                           (b[2] - a[2]) * (c[0] - a[0]) - (b[0] - a[0]) * (c[2] - a[2]),
+                           (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])};
+            double so = n[0] * (o[0] - a[0]) + n[1] * (o[1] - a[1]) + n[2] * (o[2] - a[2]);
+            double sp = -(n[0] * a[0] + n[1] * a[1] + n[2] * a[2]);
+            inside = so * sp > 0.0;
+        }
+        if (inside) {
+            v[0] = v[1] = v[2] = 0.0;
+            return 1;
+        }
+    }
+    for (int f = 0; f < nf; f++) {
+        double tri[9];
+        for (int i = 0; i < 3; i++)
+            memcpy(tri + 3 * i, W[faces[f][i]], 3 * sizeof(double));
+        closest_on_triangle(origin, tri, cp);
+        double d = cp[0] * cp[0] + cp[1] * cp[1] + cp[2] * cp[2];
+        if (d < best) {
+            best = d;
+            memcpy(v, cp, 3 * sizeof(double));
+            /* the triangle's points that carry cp: those whose removal moves it */
+            kept = 0;
+            for (int i = 0; i < 3; i++) {
+                const double *p = W[faces[f][i]], *q1 = W[faces[f][(i + 1) % 3]], *q2 = W[faces[f][(i + 2) % 3]];
+                double e[3] = {q2[0] - q1[0], q2[1] - q1[1], q2[2] - q1[2]}, ee = e[0] * e[0] + e[1] * e[1] + e[2] * e[2];
+                double t = ee > 0.0 ? ((cp[0] - q1[0]) * e[0] + (cp[1] - q1[1]) * e[1] + (cp[2] - q1[2]) * e[2]) / ee : 0.0;
+                t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+                double r[3] = {q1[0] + t * e[0] - cp[0], q1[1] + t * e[1] - cp[1], q1[2] + t * e[2] - cp[2]};
+                double off = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+                if (off > 1e-24 * (1.0 + d) || ee == 0.0)
+                    memcpy(keep[kept++], p, 3 * sizeof(double));
+            }
+        }
+    }
+    if (kept == 0) { /* degenerate: keep the whole nearest face */
+        kept = 3;
+        for (int i = 0; i < 3; i++)
+            memcpy(keep[i], W[faces[0][i]], 3 * sizeof(double));
+    }
+    for (int i = 0; i < kept; i++)
+        memcpy(W[i], keep[i], 3 * sizeof(double));
+    *k = kept;
+    return 0;
+}
+
+#define GJK_ITERATIONS 40
+#define SEPARATION_TOL 1e-9 /* [m] slack on the certificate (rounding of the dot products) */
+
+/* GJK on the convex hulls of exact pair e's two sides: 0 separated by ≥ margin (proven: some v
+   has h_A(−v) + h_B(v) ≤ −(margin + tol) ‖v‖, the support functions evaluated exactly), 1 in
+   contact (proven only when each side is one exact convex solid: a point of A − B nearer the
+   origin than margin − PROOF_TOL), 2 neither. */
+static int separation(const Model *m, Work *w, int e, double margin)
+{
+    const int *E = m->exact_support + 5 * e;
+    double a[3], b[3], v[3], W[4][3], minus[3];
+    int k = 0;
+    /* start from the difference of two support points along an axis */
+    double axis[3] = {1.0, 0.0, 0.0};
+    side_support(m, w, E[0], E[1], axis, a);
+    minus[0] = -1.0;
+    minus[1] = minus[2] = 0.0;
+    side_support(m, w, E[2], E[3], minus, b);
+    for (int i = 0; i < 3; i++)
+        v[i] = a[i] - b[i];
+    for (int it = 0; it < GJK_ITERATIONS; it++) {
+        double vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+        if (vv == 0.0)
+            return E[4] ? 1 : 2;
+        double nv = sqrt(vv);
+        if (E[4] && nv < margin - PROOF_TOL)
+            return 1; /* v ∈ A − B (convex sides): dist(A, B) ≤ ‖v‖ */
+        for (int i = 0; i < 3; i++)
+            minus[i] = -v[i];
+        side_support(m, w, E[0], E[1], minus, a); /* the point of A − B farthest along −v */
+        side_support(m, w, E[2], E[3], v, b);
+        double wpt[3] = {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
+        double vw = v[0] * wpt[0] + v[1] * wpt[1] + v[2] * wpt[2];
+        if (vw / nv >= margin + SEPARATION_TOL)
+            return 0; /* every point d of A − B has v·d ≥ v·w: dist ≥ v·w / ‖v‖ */
+        if (vv - vw <= 1e-12 * vv)
+            return 2; /* converged below the margin: coal decides */
+        memcpy(W[k++], wpt, 3 * sizeof(double));
+        if (nearest_simplex(W, &k, v))
+            return E[4] ? 1 : 2;
+    }
+    return 2;
+}
+
 static double proxy_minimum(const Model *m, const Work *w, int e)
 {
     double least = INFINITY;
@@ -709,17 +923,32 @@ static double pair_bound(const Model *m, Work *w, int e)
     return inner < 0.0 && inner < low ? inner : low;
 }
 
+static void block(const Model *m, Work *w, int e, double *d, double *J)
+{
+    if (m->exact_block[5 * e])
+        self_block(m, w, e, d, J, m->n_pairs);
+    else
+        world_block(m, w, e, d, J, m->n_pairs);
+}
+
+/* Exact pair by exact pair (a proof of contact ends it early): the block's distances, its
+   proxy minimum, its witness tests. */
 static int screen(const Model *m, Work *w, double margin, int *cand, double *low, int *n_cand)
 {
     int found = 0;
-    all_pairs(m, w, w->d, NULL);
     for (int e = 0; e < m->n_exact; e++) {
+        block(m, w, e, w->d, NULL);
         double least = proxy_minimum(m, w, e);
         int cleared = least >= margin;
         double wit = witness_minimum(m, w, e, cleared, margin, margin - PROOF_TOL);
         if (wit < margin - PROOF_TOL)
             return 1;
         if (cleared && wit >= margin)
+            continue;
+        int sep = separation(m, w, e, margin);
+        if (sep == 1)
+            return 1;
+        if (sep == 0)
             continue;
         if (cand) {
             cand[found] = e;

@@ -41,9 +41,11 @@ The compiled kernel (``distance.c``) does the same in C and also screens configu
 :meth:`~planner.collision.CollisionModel.in_collision`: an exact pair whose proxy minimum is ≥
 the margin is free (the spheres contain the exact shapes); one where a *witness point* (a vertex
 of a mesh, a corner of a box: a point of the body's solid) lies closer than margin − 1e-6 m
-(:data:`PROOF_TOL`) to a solid of the other side is in contact; the rest are left to the exact
-model. Without a C compiler (or with ``PLANNER_COMPILE=0``) :class:`Kernel` runs the NumPy
-functions of this module, which compute the same values.
+(:data:`PROOF_TOL`) to a solid of the other side is in contact; a pair neither decides gets
+:func:`separation` (GJK on the support functions of its shapes: a separating direction it
+finds is checked exactly); the rest are left to the exact model. Without a C compiler (or
+with ``PLANNER_COMPILE=0``) :class:`Kernel` runs the NumPy functions of this module, which
+compute the same values.
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ __all__ = [
     "signed_distances",
     "pair_minima",
     "screen",
+    "separation",
     "library",
 ]
 
@@ -235,6 +238,14 @@ def _reach(solid: Solid) -> float:
     return float(radius[solid.kind])
 
 
+def _hull_vertices(solid: Solid) -> np.ndarray:
+    """Return the vertices (m, 3) of a hull solid's triangles (none for a primitive)."""
+    if solid.kind != "hull":
+        return np.zeros((0, 3))
+    assert solid.triangles is not None
+    return np.unique(solid.triangles.reshape(-1, 3), axis=0)
+
+
 def _pose12(T: np.ndarray) -> np.ndarray:
     return np.concatenate([np.asarray(T)[:3, :3].ravel(), np.asarray(T)[:3, 3]])
 
@@ -279,6 +290,14 @@ class _Model(ctypes.Structure):
         ("cloud_ball", _p),
         ("solid_ball", _p),
         ("points", _p),
+        ("n_supports", _i),
+        ("supp_kind", _p),
+        ("supp_joint", _p),
+        ("supp_pose", _p),
+        ("supp_dims", _p),
+        ("supp_points", _p),
+        ("hull_points", _p),
+        ("exact_support", _p),
     ]
 
 
@@ -314,6 +333,12 @@ class Layout:
     cloud_joint : (C,) int, clouds : list of C (points (m_c, 3), probes)
         The frame of each point cloud (the bodies', then the world shapes') and its witness
         points in that frame, the first ``probes`` of them one per connected part (:func:`cloud`).
+    supports : sequence of Solid
+        Every shape of the bodies in pairs and of the world, for the separation certificate (a
+        mesh through its convex hull's vertices).
+    sides : (E, 5) int
+        Per exact pair (a0, a1, b0, b1, convex): its two sides as ranges of ``supports``, and 1
+        when each side is a single exact convex solid.
     """
 
     def __init__(
@@ -327,6 +352,8 @@ class Layout:
         tests,
         cloud_joint,
         clouds,
+        supports,
+        sides,
     ):
         self.n = len(joints)
         self.placement = _floats([_pose12(j.placement) for j in joints], 12)
@@ -379,6 +406,15 @@ class Layout:
         self.cloud_ball = _floats([_ball(np.asarray(p, dtype=float).reshape(-1, 3)) for p, _ in clouds], 4)
         self.solid_ball = np.ascontiguousarray([_reach(s) for s in solids], dtype=float)
         self.points = _floats(np.vstack([np.zeros((0, 3)), *(p for p, _ in clouds)]), 3)
+        self.supports = tuple(supports)
+        self.supp_kind = _ints([KIND_CODES[u.kind] for u in supports])
+        self.supp_joint = _ints([u.joint for u in supports])
+        self.supp_pose = _floats([_pose12(u.pose) for u in supports], 12)
+        self.supp_dims = _floats([u.dims for u in supports], 3)
+        corners = [_hull_vertices(u) for u in supports]
+        self.supp_points = _ints(np.cumsum([0] + [len(c) for c in corners]))
+        self.hull_points = _floats(np.vstack([np.zeros((0, 3)), *corners]), 3)
+        self.exact_support = _ints(np.asarray(sides, dtype=np.int64).reshape(-1, 5))
         self.n_pairs = int(pairs.shape[0])
         self.n_exact = len(blocks)
         self.struct = _Model(
@@ -416,6 +452,14 @@ class Layout:
             self.cloud_ball.ctypes.data,
             self.solid_ball.ctypes.data,
             self.points.ctypes.data,
+            len(self.supports),
+            self.supp_kind.ctypes.data,
+            self.supp_joint.ctypes.data,
+            self.supp_pose.ctypes.data,
+            self.supp_dims.ctypes.data,
+            self.supp_points.ctypes.data,
+            self.hull_points.ctypes.data,
+            self.exact_support.ctypes.data,
         )
 
 
@@ -642,6 +686,121 @@ def _witness_minimum(layout, frames, e: int, *, inner_only: bool, reach: float, 
     return least
 
 
+GJK_ITERATIONS = 40
+#: [m] slack of the separation certificate (the rounding of its dot products).
+SEPARATION_TOL = 1e-9
+
+
+def _support_point(solid: Solid, R: np.ndarray, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Return the point of a support shape (placed at R, p) farthest along v, exactly (C twin)."""
+    if solid.kind == "hull":
+        pts = _hull_vertices(solid) @ R.T + p
+        return pts[int(np.argmax(pts @ v))]
+    h = solid.dims
+    lv = R.T @ v
+    n, nxy = float(np.sqrt(lv @ lv)), float(np.hypot(lv[0], lv[1]))
+    sz = -1.0 if lv[2] < 0.0 else 1.0
+    out = np.zeros(3)
+    if solid.kind == "box":
+        out = np.where(lv < 0.0, -h, h)
+    elif solid.kind == "sphere":
+        out = h[0] * lv / n if n > 0.0 else out
+    elif solid.kind == "cylinder":
+        if nxy > 0.0:
+            out[:2] = h[0] * lv[:2] / nxy
+        out[2] = sz * h[1]
+    else:
+        out = h[0] * lv / n if n > 0.0 else out
+        out[2] += sz * h[1]
+    return R @ out + p
+
+
+def _nearest_simplex(W: list) -> tuple[np.ndarray, list, bool]:
+    """Return the point of conv(W) nearest the origin, the points carrying it, inside (C twin)."""
+    if len(W) == 1:
+        return W[0].copy(), W, False
+    if len(W) == 2:
+        d = W[1] - W[0]
+        dd = float(d @ d)
+        t = -float(W[0] @ d) / dd if dd > 0.0 else 0.0
+        if t <= 0.0:
+            return W[0].copy(), [W[0]], False
+        if t >= 1.0:
+            return W[1].copy(), [W[1]], False
+        return W[0] + t * d, W, False
+    faces = [(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)] if len(W) == 4 else [(0, 1, 2)]
+    if len(W) == 4:
+        inside = True
+        for f in faces:
+            a, b, c, o = W[f[0]], W[f[1]], W[f[2]], W[6 - sum(f)]
+            n = np.cross(b - a, c - a)
+            inside = inside and float(n @ (o - a)) * float(-(n @ a)) > 0.0
+        if inside:
+            return np.zeros(3), W, True
+    best, v = np.inf, np.zeros(3)
+    keep: list[np.ndarray] = []
+    for f in faces:
+        cp = _closest_on_triangles(np.zeros((1, 3)), np.array([[W[i] for i in f]]))[0, 0]
+        dist = float(cp @ cp)
+        if dist < best:
+            best, v, keep = dist, cp, []
+            for i in range(3):
+                q1, q2 = W[f[(i + 1) % 3]], W[f[(i + 2) % 3]]
+                e = q2 - q1
+                ee = float(e @ e)
+                t = float((cp - q1) @ e) / ee if ee > 0.0 else 0.0
+                r = q1 + min(max(t, 0.0), 1.0) * e - cp
+                if float(r @ r) > 1e-24 * (1.0 + dist) or ee == 0.0:
+                    keep.append(W[f[i]])
+    return v, (keep or [W[i] for i in faces[0]]), False
+
+
+def separation(layout: Layout, frames, e: int, margin: float) -> int:
+    """GJK on the convex hulls of exact pair e's sides: 0 separated by ≥ margin, 1 contact, 2 neither.
+
+    0 is proven by a direction v with v·w ≥ (margin + SEPARATION_TOL) ‖v‖, w the support point
+    of A − B along −v (every point of A − B is at least that far along v); 1 only when each side
+    is one exact convex solid, by a point of A − B within margin − PROOF_TOL of the origin. The
+    NumPy twin of ``separation`` in distance.c.
+    """
+    R, p = frames[0], frames[1]
+    a0, a1, b0, b1, convex = (int(x) for x in layout.exact_support.reshape(-1, 5)[e])
+    placed = [
+        (layout.supports[u], R[layout.supp_joint[u]], p[layout.supp_joint[u]])
+        for u in range(len(layout.supports))
+    ]
+
+    def side(lo, hi, v):
+        best, out = -np.inf, None
+        for u in range(lo, hi):
+            solid, Rj, pj = placed[u]
+            Ru, pu = Rj @ solid.pose[:3, :3], Rj @ solid.pose[:3, 3] + pj
+            x = _support_point(solid, Ru, pu, v)
+            if float(v @ x) > best:
+                best, out = float(v @ x), x
+        return out
+
+    v = side(a0, a1, np.array([1.0, 0.0, 0.0])) - side(b0, b1, np.array([-1.0, 0.0, 0.0]))
+    W: list = []
+    for _ in range(GJK_ITERATIONS):
+        vv = float(v @ v)
+        if vv == 0.0:
+            return 1 if convex else 2
+        nv = np.sqrt(vv)
+        if convex and nv < margin - PROOF_TOL:
+            return 1
+        w = side(a0, a1, -v) - side(b0, b1, v)
+        vw = float(v @ w)
+        if vw / nv >= margin + SEPARATION_TOL:
+            return 0
+        if vv - vw <= 1e-12 * vv:
+            return 2
+        v, W, inside = _nearest_simplex([*W, w])
+        if inside:
+            return 1 if convex else 2
+    return 2
+
+
 def _frames(layout: Layout, q: np.ndarray):
     R, p, _, _ = kinematics(layout, q, jacobian=False)
     return (R, p, *_solid_frames(layout, R, p))
@@ -687,6 +846,11 @@ def screen(layout: Layout, q: np.ndarray, margin: float) -> tuple[int, np.ndarra
         if wit < margin - PROOF_TOL:
             return 1, np.array(cand, dtype=np.int64), np.array(bound)
         if cleared and wit >= margin:
+            continue
+        sep = separation(layout, frames, e, margin)
+        if sep == 1:
+            return 1, np.array(cand, dtype=np.int64), np.array(bound)
+        if sep == 0:
             continue
         cand.append(e)
         bound.append(min(low[e], wit))

@@ -15,8 +15,9 @@ Because the proxy spheres contain the exact shapes, a proxy distance never excee
 distance of its pair where it is positive: an exact pair whose proxy minimum is ≥ the margin is
 free without asking the exact model. That is the broadphase of :meth:`in_collision`, with
 a second screen that proves contacts (a witness point of one side, a vertex or a corner, inside
-the other side's solid by more than the margin): only the pairs neither screen decides go to
-coal, nearest first, stopping at the first contact.
+the other side's solid by more than the margin) and a third, a separation certificate found by
+GJK on the shapes' support functions (:func:`planner.collision.distance.separation`): only the
+pairs none of them decides go to coal, nearest first, stopping at the first contact.
 """
 
 from __future__ import annotations
@@ -188,11 +189,15 @@ class CollisionModel:
         clouds += [distance.witness_points(s) for _, shapes in objects for s in shapes]
         cloud_joint = [b.joint for b in bodies] + [0] * (len(clouds) - len(bodies))
         body_solid: dict[int, list[int]] = {}
+        supports = solids[:]  # the world's shapes, then every shape of the bodies in pairs
+        body_support: dict[int, range] = {}
         for i in sorted({a for _, a, _ in exact} | {b for kind, _, b in exact if kind == "self"}):
-            joint = bodies[i].joint
-            own = [distance.solid_of(s, joint) for s in bodies[i].shapes if s.kind != "mesh" or s.convex]
-            body_solid[i] = list(range(len(solids), len(solids) + len(own)))
-            solids += own
+            own = [distance.solid_of(s, bodies[i].joint) for s in bodies[i].shapes]
+            body_support[i] = range(len(supports), len(supports) + len(own))
+            supports += own
+            exact_own = [s for s in own if s.exact]
+            body_solid[i] = list(range(len(solids), len(solids) + len(exact_own)))
+            solids += exact_own
         # the kernel numbers the spheres body by body: internal sphere i is proxy sphere order[i]
         order = np.argsort(proxy.body, kind="stable")
         first = np.searchsorted(proxy.body[order], np.arange(len(bodies) + 1))
@@ -200,7 +205,12 @@ class CollisionModel:
         proxy_pairs: list[ProxyPair] = []
         records: list[ExactPair] = []
         tests = []
+        sides = []
         for e, (kind, a, b) in enumerate(exact):
+            one = body_support[a]
+            other = range(shape_solid[b][0], shape_solid[b][-1] + 1) if kind == "world" else body_support[b]
+            convex = len(one) == len(other) == 1 and supports[one[0]].exact and supports[other[0]].exact
+            sides.append((one.start, one.stop, other.start, other.stop, int(convex)))
             start = len(proxy_pairs)
             if kind == "world":
                 k0 = shape_solid[b][0]
@@ -235,6 +245,8 @@ class CollisionModel:
             tests,
             cloud_joint,
             clouds,
+            supports,
+            sides,
         )
         self.kernel = distance.Kernel(layout, distance.library())
         self._callbacks: list = []
