@@ -382,12 +382,14 @@ def test_compiled_kernel_equals_the_numpy_reference(mixed):
     statuses = set()
     many = configurations(mixed.arm, 3000, 70)
     undecided = many[kernel.screen_batch(many, mixed.margin) == 2][:5]  # rare: on purpose
-    for q in [*configurations(mixed.arm, 60, 7), *undecided]:
+    for i, q in enumerate([*configurations(mixed.arm, 60, 7), *undecided]):
         d, J = kernel.distances(q)
         dr, Jr = ref.distances(q)
         np.testing.assert_allclose(d, dr, atol=1e-13)
         np.testing.assert_allclose(J, Jr, atol=1e-13)
         np.testing.assert_allclose(kernel.minima(q), ref.minima(q), atol=1e-13)
+        if i < 8:  # with the GJK bounds below 5 cm (slow in NumPy)
+            np.testing.assert_allclose(kernel.minima(q, 0.05), ref.minima(q, 0.05), atol=1e-12)
         s, c, _ = kernel.screen(q, mixed.margin)
         sr, cr, _ = ref.screen(q, mixed.margin)
         assert s == sr and (s != 2 or sorted(c) == sorted(cr))

@@ -865,15 +865,17 @@ static int nearest_simplex(double W[4][3], int *k, double *v)
 #define GJK_ITERATIONS 40
 #define SEPARATION_TOL 1e-9 /* [m] slack on the certificate (rounding of the dot products) */
 
-/* GJK on the convex hulls of exact pair e's two sides: 0 separated by ≥ margin (proven: some v
-   has h_A(−v) + h_B(v) ≤ −(margin + tol) ‖v‖, the support functions evaluated exactly), 1 in
-   contact (proven only when each side is one exact convex solid: a point of A − B nearer the
-   origin than margin − PROOF_TOL), 2 neither. */
-static int separation(const Model *m, Work *w, int e, double margin)
+/* GJK on the convex hulls of exact pair e's two sides (A, B). With bound NULL: 0 separated by
+   ≥ margin (proven: some v has v·w ≥ (margin + tol)·‖v‖, w the point of A − B farthest along
+   −v, the support functions evaluated exactly), 1 in contact (proven only when each side is one
+   exact convex solid: a point of A − B nearer the origin than margin − PROOF_TOL), 2 neither.
+   With bound: run to convergence and store the best lower bound max v·w/‖v‖ − tol on the
+   distance between the hulls (valid whatever the iterations did), returning 2. */
+static int gjk(const Model *m, Work *w, int e, double margin, double *bound)
 {
     const int *E = m->exact_support + 5 * e;
-    double a[3], b[3], v[3], W[4][3], minus[3];
-    int k = 0;
+    double a[3], b[3], v[3], W[4][3], minus[3], best = -INFINITY;
+    int k = 0, verdict = 2;
     /* start from the difference of two support points along an axis */
     double axis[3] = {1.0, 0.0, 0.0};
     side_support(m, w, E[0], E[1], axis, a);
@@ -884,10 +886,12 @@ static int separation(const Model *m, Work *w, int e, double margin)
         v[i] = a[i] - b[i];
     for (int it = 0; it < GJK_ITERATIONS; it++) {
         double vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-        if (vv == 0.0)
-            return E[4] ? 1 : 2;
+        if (vv == 0.0) {
+            verdict = E[4] ? 1 : 2;
+            break;
+        }
         double nv = sqrt(vv);
-        if (E[4] && nv < margin - PROOF_TOL)
+        if (!bound && E[4] && nv < margin - PROOF_TOL)
             return 1; /* v ∈ A − B (convex sides): dist(A, B) ≤ ‖v‖ */
         for (int i = 0; i < 3; i++)
             minus[i] = -v[i];
@@ -895,15 +899,20 @@ static int separation(const Model *m, Work *w, int e, double margin)
         side_support(m, w, E[2], E[3], v, b);
         double wpt[3] = {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
         double vw = v[0] * wpt[0] + v[1] * wpt[1] + v[2] * wpt[2];
-        if (vw / nv >= margin + SEPARATION_TOL)
-            return 0; /* every point d of A − B has v·d ≥ v·w: dist ≥ v·w / ‖v‖ */
+        best = vw / nv > best ? vw / nv : best; /* every d of A − B has v·d ≥ v·w */
+        if (!bound && vw / nv >= margin + SEPARATION_TOL)
+            return 0;
         if (vv - vw <= 1e-12 * vv)
-            return 2; /* converged below the margin: coal decides */
+            break; /* converged */
         memcpy(W[k++], wpt, 3 * sizeof(double));
-        if (nearest_simplex(W, &k, v))
-            return E[4] ? 1 : 2;
+        if (nearest_simplex(W, &k, v)) {
+            verdict = E[4] ? 1 : 2;
+            break;
+        }
     }
-    return 2;
+    if (bound)
+        *bound = best - SEPARATION_TOL;
+    return bound ? 2 : verdict;
 }
 
 static double proxy_minimum(const Model *m, const Work *w, int e)
@@ -945,7 +954,7 @@ static int screen(const Model *m, Work *w, double margin, int *cand, double *low
             return 1;
         if (cleared && wit >= margin)
             continue;
-        int sep = separation(m, w, e, margin);
+        int sep = gjk(m, w, e, margin, NULL);
         if (sep == 1)
             return 1;
         if (sep == 0)
@@ -961,16 +970,24 @@ static int screen(const Model *m, Work *w, double margin, int *cand, double *low
     return found ? 2 : 0;
 }
 
-/* The proven lower bound of each exact pair from the proxy (E, pair_bound). 0, or −1 (bad q). */
-int cd_pair_minima(const Model *m, const double *q, double *out, double *buf)
+/* The proven lower bound of each exact pair (E): the proxy's (pair_bound); where that is below
+   threshold, the larger of it and the GJK bound on the distance between the sides' convex hulls
+   (the distance itself, to GJK's tolerance, for two convex solids). 0, or −1 (bad q). */
+int cd_pair_minima(const Model *m, const double *q, double threshold, double *out, double *buf)
 {
     if (bad_q(m->n, q))
         return -1;
     Work w = layout(m, buf);
     kinematics(m, q, &w, 0, 1);
     all_pairs(m, &w, w.d, NULL);
-    for (int e = 0; e < m->n_exact; e++)
-        out[e] = pair_bound(m, &w, e);
+    for (int e = 0; e < m->n_exact; e++) {
+        double low = pair_bound(m, &w, e), hull;
+        if (low < threshold) {
+            gjk(m, &w, e, 0.0, &hull);
+            low = hull > low ? hull : low;
+        }
+        out[e] = low;
+    }
     return 0;
 }
 

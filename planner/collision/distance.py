@@ -42,8 +42,8 @@ The compiled kernel (``distance.c``) does the same in C and also screens configu
 the margin is free (the spheres contain the exact shapes); one where a *witness point* (a vertex
 of a mesh, a corner of a box: a point of the body's solid) lies closer than margin − 1e-6 m
 (:data:`PROOF_TOL`) to a solid of the other side is in contact; a pair neither decides gets
-:func:`separation` (GJK on the support functions of its shapes: a separating direction it
-finds is checked exactly); the rest are left to the exact model. Without a C compiler (or
+:func:`gjk` (on the support functions of its shapes: a separating direction it finds is
+checked exactly); the rest are left to the exact model. Without a C compiler (or
 with ``PLANNER_COMPILE=0``) :class:`Kernel` runs the NumPy functions of this module, which
 compute the same values.
 """
@@ -75,7 +75,7 @@ __all__ = [
     "signed_distances",
     "pair_minima",
     "screen",
-    "separation",
+    "gjk",
     "library",
 ]
 
@@ -755,50 +755,52 @@ def _nearest_simplex(W: list) -> tuple[np.ndarray, list, bool]:
     return v, (keep or [W[i] for i in faces[0]]), False
 
 
-def separation(layout: Layout, frames, e: int, margin: float) -> int:
-    """GJK on the convex hulls of exact pair e's sides: 0 separated by ≥ margin, 1 contact, 2 neither.
+def gjk(layout: Layout, frames, e: int, margin: float, *, bound: bool = False) -> tuple[int, float]:
+    """GJK on the convex hulls of exact pair e's sides A and B: (verdict, lower bound) (C twin).
 
-    0 is proven by a direction v with v·w ≥ (margin + SEPARATION_TOL) ‖v‖, w the support point
-    of A − B along −v (every point of A − B is at least that far along v); 1 only when each side
-    is one exact convex solid, by a point of A − B within margin − PROOF_TOL of the origin. The
-    NumPy twin of ``separation`` in distance.c.
+    Without ``bound``: verdict 0 separated by ≥ margin, proven by a direction v with
+    v·w ≥ (margin + SEPARATION_TOL)·‖v‖, w the point of A − B farthest along −v (every point of
+    A − B is at least that far along v); 1 contact, only when each side is one exact convex
+    solid, by a point of A − B within margin − PROOF_TOL of the origin; 2 neither. With
+    ``bound``: run to convergence; the second value is the best lower bound max v·w/‖v‖ −
+    SEPARATION_TOL [m] on the distance between the hulls (valid whatever the iterations did; the
+    distance itself, to the tolerance, for two convex solids), the verdict 2.
     """
     R, p = frames[0], frames[1]
     a0, a1, b0, b1, convex = (int(x) for x in layout.exact_support.reshape(-1, 5)[e])
-    placed = [
-        (layout.supports[u], R[layout.supp_joint[u]], p[layout.supp_joint[u]])
-        for u in range(len(layout.supports))
-    ]
 
     def side(lo, hi, v):
-        best, out = -np.inf, None
+        best, out = -np.inf, np.zeros(3)
         for u in range(lo, hi):
-            solid, Rj, pj = placed[u]
-            Ru, pu = Rj @ solid.pose[:3, :3], Rj @ solid.pose[:3, 3] + pj
-            x = _support_point(solid, Ru, pu, v)
+            solid, j = layout.supports[u], layout.supp_joint[u]
+            x = _support_point(solid, R[j] @ solid.pose[:3, :3], R[j] @ solid.pose[:3, 3] + p[j], v)
             if float(v @ x) > best:
                 best, out = float(v @ x), x
         return out
 
     v = side(a0, a1, np.array([1.0, 0.0, 0.0])) - side(b0, b1, np.array([-1.0, 0.0, 0.0]))
     W: list = []
+    low, verdict = -np.inf, 2
     for _ in range(GJK_ITERATIONS):
         vv = float(v @ v)
         if vv == 0.0:
-            return 1 if convex else 2
+            verdict = 1 if convex else 2
+            break
         nv = np.sqrt(vv)
-        if convex and nv < margin - PROOF_TOL:
-            return 1
+        if not bound and convex and nv < margin - PROOF_TOL:
+            return 1, low
         w = side(a0, a1, -v) - side(b0, b1, v)
         vw = float(v @ w)
-        if vw / nv >= margin + SEPARATION_TOL:
-            return 0
+        low = max(low, vw / nv)
+        if not bound and vw / nv >= margin + SEPARATION_TOL:
+            return 0, low
         if vv - vw <= 1e-12 * vv:
-            return 2
+            break
         v, W, inside = _nearest_simplex([*W, w])
         if inside:
-            return 1 if convex else 2
-    return 2
+            verdict = 1 if convex else 2
+            break
+    return (2, low - SEPARATION_TOL) if bound else (verdict, low)
 
 
 def _frames(layout: Layout, q: np.ndarray):
@@ -812,12 +814,13 @@ def _proxy_minima(layout: Layout, q: np.ndarray) -> np.ndarray:
     return np.array([d[s:e].min() if e > s else np.inf for s, e in zip(starts[:-1], starts[1:], strict=True)])
 
 
-def pair_minima(layout: Layout, q: np.ndarray) -> np.ndarray:
-    """Return the proxy's proven lower bound (E,) [m] on each exact pair's distance at q.
+def pair_minima(layout: Layout, q: np.ndarray, threshold: float = -np.inf) -> np.ndarray:
+    """Return a proven lower bound (E,) [m] on each exact pair's distance at q.
 
     The pair's proxy minimum (+inf for a pair without spheres), or, where a witness point of
-    one side lies inside the other side's solid (whose surface alone the spheres cover), the
-    least of the two (≤ 0: the solids overlap).
+    one side lies inside the other side's solid (whose surface alone the spheres may cover),
+    the least of the two (≤ 0: the solids overlap); where that is below ``threshold``, the
+    larger of it and :func:`gjk`'s bound on the distance between the two sides' convex hulls.
     """
     frames = _frames(layout, q)
     low = _proxy_minima(layout, q)
@@ -825,6 +828,8 @@ def pair_minima(layout: Layout, q: np.ndarray) -> np.ndarray:
         inner = _witness_minimum(layout, frames, e, inner_only=True, reach=0.0, stop=-np.inf)
         if inner < 0.0:
             low[e] = min(low[e], inner)
+        if low[e] < threshold:
+            low[e] = max(low[e], gjk(layout, frames, e, 0.0, bound=True)[1])
     return low
 
 
@@ -847,7 +852,7 @@ def screen(layout: Layout, q: np.ndarray, margin: float) -> tuple[int, np.ndarra
             return 1, np.array(cand, dtype=np.int64), np.array(bound)
         if cleared and wit >= margin:
             continue
-        sep = separation(layout, frames, e, margin)
+        sep, _ = gjk(layout, frames, e, margin)
         if sep == 1:
             return 1, np.array(cand, dtype=np.int64), np.array(bound)
         if sep == 0:
@@ -870,7 +875,7 @@ def library():
             lib.cd_work_size.restype = i32
             lib.cd_distances.argtypes = [ptr, ptr, i32, ptr, ptr, ptr, ptr]
             lib.cd_distances.restype = i32
-            lib.cd_pair_minima.argtypes = [ptr, ptr, ptr, ptr]
+            lib.cd_pair_minima.argtypes = [ptr, ptr, dbl, ptr, ptr]
             lib.cd_pair_minima.restype = i32
             lib.cd_screen.argtypes = [ptr, ptr, dbl, ptr, ptr, ptr, ptr]
             lib.cd_screen.restype = i32
@@ -920,12 +925,14 @@ class Kernel:
         )
         return None if code < 0 else (d, J)
 
-    def minima(self, q: np.ndarray) -> np.ndarray | None:
-        """Return the proxy minimum of each exact pair (E,), or None for a bad q."""
+    def minima(self, q: np.ndarray, threshold: float = -np.inf) -> np.ndarray | None:
+        """Return the lower bounds of :func:`pair_minima` (E,), or None for a bad q."""
         if self.lib is None:
-            return None if self._bad(q) else pair_minima(self.layout, q)
+            return None if self._bad(q) else pair_minima(self.layout, q, threshold)
         out = np.empty(self.layout.n_exact)
-        code = self.lib.cd_pair_minima(self._ref, q.ctypes.data, out.ctypes.data, self._work.ctypes.data)
+        code = self.lib.cd_pair_minima(
+            self._ref, q.ctypes.data, threshold, out.ctypes.data, self._work.ctypes.data
+        )
         return None if code < 0 else out
 
     def screen(self, q: np.ndarray, margin: float):

@@ -206,11 +206,13 @@ class CollisionModel:
         records: list[ExactPair] = []
         tests = []
         sides = []
+        self._convex: list[bool] = []  # per exact pair: each side one convex solid
         for e, (kind, a, b) in enumerate(exact):
             one = body_support[a]
             other = range(shape_solid[b][0], shape_solid[b][-1] + 1) if kind == "world" else body_support[b]
             convex = len(one) == len(other) == 1 and supports[one[0]].exact and supports[other[0]].exact
             sides.append((one.start, one.stop, other.start, other.stop, int(convex)))
+            self._convex.append(bool(convex))
             start = len(proxy_pairs)
             if kind == "world":
                 k0 = shape_solid[b][0]
@@ -354,9 +356,10 @@ class CollisionModel:
         """Per exact pair, a proven lower bound ℓ_e(q) [m] on the distance between its shapes.
 
         ℓ_e is the pair's proxy minimum where that is ≥ ``threshold`` [m] (default the margin;
-        ``inf``: never), else max(proxy minimum, coal's distance − DISTANCE_TOL) (coal's
-        distance is ≤ 0 in contact). The distance bounded is the unsigned one (0 when the shapes
-        touch or overlap).
+        ``inf``: never). Below it, the exact distance less its solver's tolerance: for two convex
+        solids, the kernel's GJK bound (converged to 10⁻¹² relative, less 10⁻⁹ m); otherwise
+        max(proxy minimum, GJK bound on the convex hulls, coal's distance − DISTANCE_TOL). The
+        distance bounded is the unsigned one (0 when the shapes touch or overlap).
 
         Returns
         -------
@@ -370,11 +373,11 @@ class CollisionModel:
             cut = np.inf  # the exact distance of every pair
         else:
             cut = check_number(threshold, "threshold [m]", max=MAX_LENGTH)
-        low = self.kernel.minima(q)
+        low = self.kernel.minima(q, cut)
         if low is None:
             self._refuse(q)
-        need = np.flatnonzero(low < cut)
-        if need.size:
+        need = [e for e in np.flatnonzero(low < cut) if not self._convex[e]]
+        if need:
             with silenced():
                 self.exact.place(q)
                 for e in need:
