@@ -16,8 +16,9 @@ configurations go through every method, in the same run:
   every pair) on the mesh model, where they are installed (bench-only peers: ``pip install
   --no-deps pin-pink pyroboplan``).
 
-Times are medians of per-call wall times (time.perf_counter), one core; the machine's load
-average is written before and after. The run also checks that ``in_collision`` agrees with the
+Times are medians of per-call CPU times (time.thread_time_ns: what the call cost its core; the
+wall clock's medians are reported beside them), one core; the machine's load average is written
+before and after. The run also checks that ``in_collision`` agrees with the
 mesh ``computeCollisions`` on every configuration.
 """
 
@@ -130,13 +131,20 @@ def peer_model(cm: CollisionModel, meshes: str):
     return model, model.createData(), g, pin.GeometryData(g)
 
 
-def median_us(fn, Q) -> float:
-    times = []
+WALL: dict[str, list[float]] = {}  # the wall-clock medians, for the record beside the CPU ones
+
+
+def median_us(fn, Q, label: str = "") -> float:
+    """Median CPU time of one call [µs] (time.thread_time_ns); the wall-clock median is kept too."""
+    cpu, wall = [], []
     for q in Q:
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter_ns(), time.thread_time_ns()
         fn(q)
-        times.append(time.perf_counter() - t0)
-    return 1e6 * float(np.median(times))
+        cpu.append(time.thread_time_ns() - c0)
+        wall.append(time.perf_counter_ns() - w0)
+    if label:
+        WALL.setdefault(label, []).append(1e-3 * float(np.median(wall)))
+    return 1e-3 * float(np.median(cpu))
 
 
 def pyroboplan_fn(model, data, g, gd):
@@ -185,12 +193,13 @@ def bench(scenario: str, configs: int, batch: int, seed: int) -> dict:
     for m in (cm, cs):  # warm up (first calls load libraries)
         m.signed_distances(Q[0])
         m.in_collision(Q[0])
-    row["sd own"] = median_us(cm.signed_distances, Q)
-    row["sd 59"] = median_us(cs.signed_distances, Q)
-    row["in_collision"] = median_us(cm.in_collision, Q)
-    t0 = time.perf_counter()
+    row["sd own"] = median_us(cm.signed_distances, Q, "sd own")
+    row["sd 59"] = median_us(cs.signed_distances, Q, "sd 59")
+    row["in_collision"] = median_us(cm.in_collision, Q, "in_collision")
+    w0, c0 = time.perf_counter(), time.thread_time()
     verdicts = cm.in_collision_batch(QB)
-    row["batch /s"] = batch / (time.perf_counter() - t0)
+    row["batch /s"] = batch / (time.thread_time() - c0)
+    WALL.setdefault("batch /s", []).append(batch / (time.perf_counter() - w0))
     row["clearance"] = median_us(cm.clearance, Q)
     row["lower bounds"] = median_us(cm.pair_lower_bounds, Q)
     bvh = peer_model(cm, "bvh")
@@ -230,7 +239,10 @@ def main() -> None:
         f"`python benchmarks/collision.py --configs {args.configs} --batch {args.batch}`: the first scene of "
         "each scenario, the same seeded random in-limit configurations for every method, one process, "
         "one core. "
-        "Times are medians per call [µs]; `batch` is configurations per second of `in_collision_batch`. "
+        "Times are medians per call of the CPU time the call took on its core [µs] (time.thread_time: "
+        "on this shared machine the wall clock also counts the time other jobs held the core; its medians "
+        "are given below the tables); `batch` is configurations per second of `in_collision_batch` "
+        "(CPU time). "
         f"The arm's own proxy: {rows[0]['spheres']} spheres; `59`: the spheres of panda_spherized.urdf "
         "(not conservative: timings only). The slow peers (mesh `computeDistances`, pyroboplan, pink) "
         f"ran on the first {max(50, args.configs // 10)} configurations.",
@@ -267,12 +279,15 @@ def main() -> None:
         ]
         lines.append(f"| {r['scenario']} | " + " | ".join(cells) + " |")
     med = {k: float(np.median([r[k] for r in rows])) for k in ("sd own", "sd 59", "in_collision", "batch /s")}
+    wall = {k: float(np.median(v)) for k, v in WALL.items()}
     lines += [
         "",
         f"Medians over the scenarios: signed_distances {med['sd own']:.1f} µs (own proxy), "
         f"{med['sd 59']:.1f} µs (59 spheres; target ≤ 20), in_collision {med['in_collision']:.1f} µs "
         "(target ≤ 100), batch "
-        f"{med['batch /s']:,.0f} configurations/s (target ≥ 50,000).",
+        f"{med['batch /s']:,.0f} configurations/s (target ≥ 50,000). Wall clock, same runs: "
+        f"{wall['sd own']:.1f} µs, {wall['sd 59']:.1f} µs, {wall['in_collision']:.1f} µs, "
+        f"{wall['batch /s']:,.0f} configurations/s.",
         "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
         f"{load_after[0]:.2f} after.",

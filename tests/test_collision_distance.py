@@ -603,7 +603,7 @@ def _shape_of(kind: str, rng, pose) -> Shape:
 
 @pytest.mark.parametrize("kind", ["box", "sphere", "cylinder", "capsule", "mesh"])
 def test_separation_is_proven_where_it_says_so_and_found_where_clear(kind):
-    """separation() against coal's distance: 0 only when d ≥ margin, 1 only when d < margin.
+    """gjk() against coal's distance: 0 only when d ≥ margin, 1 only when d < margin.
 
     A body of each kind on the chain's last joint against an object of each kind; the chain
     swings the body through, near and away from the object.
@@ -626,7 +626,7 @@ def test_separation_is_proven_where_it_says_so_and_found_where_clear(kind):
         layout = cm.kernel.layout
         model, data = arm.model, arm.model.createData()
         for q in rng.uniform(-1.5, 1.5, size=(60, 3)):
-            verdict = distance.separation(layout, distance._frames(layout, q), 0, margin)
+            verdict, _ = distance.gjk(layout, distance._frames(layout, q), 0, margin)
             pin.forwardKinematics(model, data, q)
             T = data.oMi[3].homogeneous @ body.shapes[0].pose
             d = coal.distance(

@@ -47,6 +47,8 @@ typedef struct {
     int n_exact;                 /* E exact pairs */
     const int *exact_block;      /* E × 5: self, spheres a0 … a1 − 1, then solids (world) or spheres (self) b0 … b1 − 1 */
     const int *exact_proxy;      /* E + 1: its proxy pairs are exact_proxy[e] … exact_proxy[e+1] − 1, a-major */
+    const double *exact_ball;    /* E × 8: a ball holding side a's spheres (centre in their frame, radius),
+                                    then side b's (self pairs) */
     const int *exact_test;       /* E + 1: its witness tests, likewise */
     const int *test_cloud;       /* the point cloud tested */
     const int *test_solid;       /* against this solid */
@@ -940,14 +942,43 @@ static void block(const Model *m, Work *w, int e, double *d, double *J)
         world_block(m, w, e, d, J, m->n_pairs);
 }
 
-/* Exact pair by exact pair (a proof of contact ends it early): the block's distances, its
-   proxy minimum, its witness tests. */
+/* Whether the ball holding side a's spheres is ≥ margin from every solid of the object (world)
+   or from the ball of side b's spheres (self): then so is every proxy pair of the block. */
+static int balls_clear(const Model *m, const Work *w, int e, double margin)
+{
+    const int *B = m->exact_block + 5 * e;
+    const double *ball = m->exact_ball + 8 * e;
+    int ja = m->sphere_joint[B[1]];
+    double ca[3];
+    place(w->R + 9 * ja, w->p + 3 * ja, ball, ca);
+    if (B[0]) {
+        int jb = m->sphere_joint[B[3]];
+        double cb[3];
+        place(w->R + 9 * jb, w->p + 3 * jb, ball + 4, cb);
+        double v[3] = {ca[0] - cb[0], ca[1] - cb[1], ca[2] - cb[2]};
+        return sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) - ball[3] - ball[7] >= margin;
+    }
+    for (int k = B[3]; k < B[4]; k++) {
+        const double *T = solid_frame(m, w, k);
+        double rel[3] = {ca[0] - T[9], ca[1] - T[10], ca[2] - T[11]}, x[3];
+        mat_t_vec(T, rel, x);
+        if (point_distance(m, k, x, NULL) - ball[3] < margin)
+            return 0;
+    }
+    return 1;
+}
+
+/* Exact pair by exact pair (a proof of contact ends it early): the balls of the block's two
+   sides, else the block's distances and its proxy minimum; its witness tests. */
 static int screen(const Model *m, Work *w, double margin, int *cand, double *low, int *n_cand)
 {
     int found = 0;
     for (int e = 0; e < m->n_exact; e++) {
-        block(m, w, e, w->d, NULL);
-        double least = proxy_minimum(m, w, e);
+        double least = INFINITY;
+        if (!balls_clear(m, w, e, margin)) {
+            block(m, w, e, w->d, NULL);
+            least = proxy_minimum(m, w, e);
+        }
         int cleared = least >= margin;
         double wit = witness_minimum(m, w, e, cleared, margin, margin - PROOF_TOL);
         if (wit < margin - PROOF_TOL)

@@ -238,6 +238,21 @@ def _reach(solid: Solid) -> float:
     return float(radius[solid.kind])
 
 
+def _enclosing(centres: np.ndarray, radii: np.ndarray) -> list[float]:
+    """Return a ball (centre, radius) holding the balls (centres (k, 3), radii (k,)), or none."""
+    if not len(radii):
+        return [0.0, 0.0, 0.0, -np.inf]
+    c = 0.5 * (centres.min(axis=0) + centres.max(axis=0))
+    return [*c, float(np.max(np.linalg.norm(centres - c, axis=1) + radii)) * (1 + 1e-12)]
+
+
+def _sphere_balls(layout, own: int, a0: int, a1: int, b0: int, b1: int) -> list[float]:
+    """Return the balls (8,) holding a block's sphere sides: side a's, then side b's (self)."""
+    c, r = layout.sphere_center, layout.sphere_radius
+    side_b = _enclosing(c[b0:b1], r[b0:b1]) if own else [0.0, 0.0, 0.0, 0.0]
+    return _enclosing(c[a0:a1], r[a0:a1]) + side_b
+
+
 def _hull_vertices(solid: Solid) -> np.ndarray:
     """Return the vertices (m, 3) of a hull solid's triangles (none for a primitive)."""
     if solid.kind != "hull":
@@ -279,6 +294,7 @@ class _Model(ctypes.Structure):
         ("n_exact", _i),
         ("exact_block", _p),
         ("exact_proxy", _p),
+        ("exact_ball", _p),
         ("exact_test", _p),
         ("test_cloud", _p),
         ("test_solid", _p),
@@ -394,6 +410,7 @@ class Layout:
         self.pair_b = _ints(pairs[:, 2])
         self.exact_block = _ints(blocks)
         self.exact_proxy = _ints(np.cumsum([0] + [len(r) for r in rows]))
+        self.exact_ball = _floats([_sphere_balls(self, *b) for b in blocks.tolist()], 8)
         starts = np.cumsum([0] + [len(t) for t in tests])
         flat = [tb for t in tests for tb in t]
         self.exact_test = _ints(starts)
@@ -441,6 +458,7 @@ class Layout:
             self.n_exact,
             self.exact_block.ctypes.data,
             self.exact_proxy.ctypes.data,
+            self.exact_ball.ctypes.data,
             self.exact_test.ctypes.data,
             self.test_cloud.ctypes.data,
             self.test_solid.ctypes.data,
@@ -803,6 +821,23 @@ def gjk(layout: Layout, frames, e: int, margin: float, *, bound: bool = False) -
     return (2, low - SEPARATION_TOL) if bound else (verdict, low)
 
 
+def _balls_clear(layout: Layout, frames, e: int, margin: float) -> bool:
+    """Return whether the balls holding block e's sides are ≥ margin apart (C twin)."""
+    R, p, Rk, pk = frames
+    own, a0, _, b0, b1 = (int(x) for x in layout.exact_block.reshape(-1, 5)[e])
+    ball = layout.exact_ball.reshape(-1, 8)[e]
+    ja = layout.sphere_joint[a0]
+    ca = R[ja] @ ball[:3] + p[ja]
+    if own:
+        jb = layout.sphere_joint[b0]
+        return bool(np.linalg.norm(ca - (R[jb] @ ball[4:7] + p[jb])) - ball[3] - ball[7] >= margin)
+    for k in range(b0, b1):
+        phi, _ = point_distances(layout.solids[k], ((ca - pk[k]) @ Rk[k])[None])
+        if phi[0] - ball[3] < margin:
+            return False
+    return True
+
+
 def _frames(layout: Layout, q: np.ndarray):
     R, p, _, _ = kinematics(layout, q, jacobian=False)
     return (R, p, *_solid_frames(layout, R, p))
@@ -846,6 +881,8 @@ def screen(layout: Layout, q: np.ndarray, margin: float) -> tuple[int, np.ndarra
     cand: list[int] = []
     bound: list[float] = []
     for e in range(layout.n_exact):
+        if _balls_clear(layout, frames, e, margin):
+            low[e] = np.inf  # the kernel does not evaluate the block
         cleared = bool(low[e] >= margin)
         wit = _witness_minimum(layout, frames, e, inner_only=cleared, reach=margin, stop=margin - PROOF_TOL)
         if wit < margin - PROOF_TOL:
