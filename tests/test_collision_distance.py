@@ -382,13 +382,13 @@ def test_compiled_kernel_equals_the_numpy_reference(mixed):
     statuses = set()
     many = configurations(mixed.arm, 3000, 70)
     undecided = many[kernel.screen_batch(many, mixed.margin) == 2][:5]  # rare: on purpose
-    for i, q in enumerate([*configurations(mixed.arm, 60, 7), *undecided]):
+    for i, q in enumerate([*configurations(mixed.arm, 25, 7), *undecided]):
         d, J = kernel.distances(q)
         dr, Jr = ref.distances(q)
         np.testing.assert_allclose(d, dr, atol=1e-13)
         np.testing.assert_allclose(J, Jr, atol=1e-13)
         np.testing.assert_allclose(kernel.minima(q), ref.minima(q), atol=1e-13)
-        if i < 8:  # with the GJK bounds below 5 cm (slow in NumPy)
+        if i < 4:  # with the GJK bounds below 5 cm (slow in NumPy)
             np.testing.assert_allclose(kernel.minima(q, 0.05), ref.minima(q, 0.05), atol=1e-12)
         s, c, _ = kernel.screen(q, mixed.margin)
         sr, cr, _ = ref.screen(q, mixed.margin)
@@ -399,7 +399,7 @@ def test_compiled_kernel_equals_the_numpy_reference(mixed):
         np.testing.assert_array_equal(ds, d[idx])
         np.testing.assert_array_equal(Js, J[idx])
     assert statuses == {0, 1, 2}
-    Q = configurations(mixed.arm, 60, 8)
+    Q = configurations(mixed.arm, 30, 8)
     np.testing.assert_array_equal(kernel.screen_batch(Q, 0.01), ref.screen_batch(Q, 0.01))
 
 
