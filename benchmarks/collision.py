@@ -289,6 +289,12 @@ def main() -> None:
         f"{wall['sd own']:.1f} µs, {wall['sd 59']:.1f} µs, {wall['in_collision']:.1f} µs, "
         f"{wall['batch /s']:,.0f} configurations/s.",
         "",
+        "signed_distances costs in proportion to the proxy pairs (every row of J is written): median "
+        f"{np.median([1e3 * r['sd own'] / r['P own'] for r in rows]):.0f} ns per pair with the own proxy, "
+        f"{np.median([1e3 * r['sd 59'] / r['P 59'] for r in rows]):.0f} ns with the 59 spheres; the 20 µs "
+        "target holds for about 20 µs / that many pairs. `signed_distances(q, pairs=idx)` evaluates "
+        "only the rows an optimizer keeps active.",
+        "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
         f"{load_after[0]:.2f} after.",
     ]

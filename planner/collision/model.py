@@ -16,7 +16,7 @@ distance of its pair where it is positive: an exact pair whose proxy minimum is 
 free without asking the exact model. That is the broadphase of :meth:`in_collision`, with
 a second screen that proves contacts (a witness point of one side, a vertex or a corner, inside
 the other side's solid by more than the margin) and a third, a separation certificate found by
-GJK on the shapes' support functions (:func:`planner.collision.distance.separation`): only the
+GJK on the shapes' support functions (:func:`planner.collision.distance.gjk`): only the
 pairs none of them decides go to coal, nearest first, stopping at the first contact.
 """
 
