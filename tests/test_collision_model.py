@@ -446,3 +446,21 @@ def test_links_touching_within_micrometres_are_a_contact():
     assert cm.in_collision(q)
     (e,) = [i for i, p in enumerate(cm.pairs) if p.names == ("panda_link5", "panda_link7")]
     assert cm.pair_lower_bounds(q, threshold=np.inf)[e] <= 0.0
+
+
+def test_the_screens_never_change_the_exact_verdict_with_meshes_in_the_world():
+    """in_collision (proxy, witness points, GJK certificates, then coal) equals coal on every pair.
+
+    The mixed scene has every primitive, a convex mesh and a non-convex one (a torus); margin 1 cm.
+    """
+    from test_collision_distance import _mixed_scene
+
+    cm = CollisionModel(panda(), _mixed_scene(), margin=0.01)
+    exact = cm.exact
+    hits = 0
+    for q in configurations(cm.arm, 200, 30):
+        exact.place(q)
+        want = any(exact.collides(e) for e in range(len(cm.pairs)))
+        assert cm.in_collision(q) == want, q
+        hits += want
+    assert 20 < hits < 180
