@@ -8,6 +8,7 @@ gradients. This package sits beside :mod:`planner.robots` and imports none of ``
 """
 
 from planner.collision.bodies import ArmGeometry, Body, SphereProxy
+from planner.collision.certificate import Certificate, certify
 from planner.collision.geometry import GeometrySource, load_geometry, mesh_is_convex, read_mesh
 from planner.collision.model import CollisionModel, ExactPair, ProxyPair
 from planner.collision.proxy import fit_proxy
@@ -29,4 +30,6 @@ __all__ = [
     "CollisionModel",
     "ExactPair",
     "ProxyPair",
+    "Certificate",
+    "certify",
 ]

@@ -22,7 +22,6 @@ pairs none of them decides go to coal, nearest first, stopping at the first cont
 
 from __future__ import annotations
 
-import importlib
 from typing import NamedTuple, NoReturn
 
 import numpy as np
@@ -427,9 +426,14 @@ class CollisionModel:
         return fn
 
     def certify(self, trajectory, **options):
-        """Certify a motion's clearance: :func:`planner.collision.certificate.certify` (self, ...)."""
-        certificate = importlib.import_module("planner.collision.certificate")
-        return certificate.certify(self, trajectory, **options)
+        """Certify a motion's clearance: :func:`planner.collision.certificate.certify` (self, ...).
+
+        Returns a :class:`~planner.collision.certificate.Certificate`; ``options`` are those of
+        ``certify`` (``tol``, ``exact_within``, ``max_evaluations``).
+        """
+        from planner.collision.certificate import certify
+
+        return certify(self, trajectory, **options)
 
 
 def _rebuild(arm, scene, margin: float) -> CollisionModel:
