@@ -280,6 +280,8 @@ def main() -> None:
         lines.append(f"| {r['scenario']} | " + " | ".join(cells) + " |")
     med = {k: float(np.median([r[k] for r in rows])) for k in ("sd own", "sd 59", "in_collision", "batch /s")}
     wall = {k: float(np.median(v)) for k, v in WALL.items()}
+    per_own = float(np.median([1e3 * r["sd own"] / r["P own"] for r in rows]))
+    per_59 = float(np.median([1e3 * r["sd 59"] / r["P 59"] for r in rows]))
     lines += [
         "",
         f"Medians over the scenarios: signed_distances {med['sd own']:.1f} µs (own proxy), "
@@ -290,10 +292,9 @@ def main() -> None:
         f"{wall['batch /s']:,.0f} configurations/s.",
         "",
         "signed_distances costs in proportion to the proxy pairs (every row of J is written): median "
-        f"{np.median([1e3 * r['sd own'] / r['P own'] for r in rows]):.0f} ns per pair with the own proxy, "
-        f"{np.median([1e3 * r['sd 59'] / r['P 59'] for r in rows]):.0f} ns with the 59 spheres; the 20 µs "
-        "target holds for about 20 µs / that many pairs. `signed_distances(q, pairs=idx)` evaluates "
-        "only the rows an optimizer keeps active.",
+        f"{per_own:.0f} ns per pair with the own proxy, {per_59:.0f} ns with the 59 spheres: at that "
+        f"rate the 20 µs target holds up to about {20e3 / per_own:,.0f} pairs. "
+        "`signed_distances(q, pairs=idx)` evaluates only the rows an optimizer keeps active.",
         "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
         f"{load_after[0]:.2f} after.",
