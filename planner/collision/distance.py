@@ -41,9 +41,11 @@ The compiled kernel (``distance.c``) does the same in C and also screens configu
 :meth:`~planner.collision.CollisionModel.in_collision`: an exact pair whose proxy minimum is ≥
 the margin is free (the spheres contain the exact shapes); one where a *witness point* (a vertex
 of a mesh, a corner of a box: a point of the body's solid) lies closer than margin − 1e-6 m
-(:data:`PROOF_TOL`) to a solid of the other side is in contact; the rest are left to the exact
-model. Without a C compiler (or with ``PLANNER_COMPILE=0``) :class:`Kernel` runs the NumPy
-functions of this module, which compute the same values.
+(:data:`PROOF_TOL`) to a solid of the other side is in contact; a pair neither decides gets
+:func:`gjk` (on the support functions of its shapes: a separating direction it finds is
+checked exactly); the rest are left to the exact model. Without a C compiler (or
+with ``PLANNER_COMPILE=0``) :class:`Kernel` runs the NumPy functions of this module, which
+compute the same values.
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ __all__ = [
     "signed_distances",
     "pair_minima",
     "screen",
+    "gjk",
     "library",
 ]
 
@@ -235,6 +238,29 @@ def _reach(solid: Solid) -> float:
     return float(radius[solid.kind])
 
 
+def _enclosing(centres: np.ndarray, radii: np.ndarray) -> list[float]:
+    """Return a ball (centre, radius) holding the balls (centres (k, 3), radii (k,)), or none."""
+    if not len(radii):
+        return [0.0, 0.0, 0.0, -np.inf]
+    c = 0.5 * (centres.min(axis=0) + centres.max(axis=0))
+    return [*c, float(np.max(np.linalg.norm(centres - c, axis=1) + radii)) * (1 + 1e-12)]
+
+
+def _sphere_balls(layout, own: int, a0: int, a1: int, b0: int, b1: int) -> list[float]:
+    """Return the balls (8,) holding a block's sphere sides: side a's, then side b's (self)."""
+    c, r = layout.sphere_center, layout.sphere_radius
+    side_b = _enclosing(c[b0:b1], r[b0:b1]) if own else [0.0, 0.0, 0.0, 0.0]
+    return _enclosing(c[a0:a1], r[a0:a1]) + side_b
+
+
+def _hull_vertices(solid: Solid) -> np.ndarray:
+    """Return the vertices (m, 3) of a hull solid's triangles (none for a primitive)."""
+    if solid.kind != "hull":
+        return np.zeros((0, 3))
+    assert solid.triangles is not None
+    return np.unique(solid.triangles.reshape(-1, 3), axis=0)
+
+
 def _pose12(T: np.ndarray) -> np.ndarray:
     return np.concatenate([np.asarray(T)[:3, :3].ravel(), np.asarray(T)[:3, 3]])
 
@@ -265,10 +291,10 @@ class _Model(ctypes.Structure):
         ("pair_a", _p),
         ("pair_b", _p),
         ("pair_self", _p),
-        ("pair_rows", _p),
-        ("pair_sign", _p),
         ("n_exact", _i),
+        ("exact_block", _p),
         ("exact_proxy", _p),
+        ("exact_ball", _p),
         ("exact_test", _p),
         ("test_cloud", _p),
         ("test_solid", _p),
@@ -280,6 +306,14 @@ class _Model(ctypes.Structure):
         ("cloud_ball", _p),
         ("solid_ball", _p),
         ("points", _p),
+        ("n_supports", _i),
+        ("supp_kind", _p),
+        ("supp_joint", _p),
+        ("supp_pose", _p),
+        ("supp_dims", _p),
+        ("supp_points", _p),
+        ("hull_points", _p),
+        ("exact_support", _p),
     ]
 
 
@@ -299,13 +333,15 @@ class Layout:
     joints : sequence of planner.robots.JointAxis
         The arm's joints (``Arm.joints``): placement M_j (4, 4), unit axis u_j, revolute flag.
     sphere_joint, sphere_center, sphere_radius : (S,), (S, 3), (S,)
-        The proxy spheres: frame (0 … n), centre in that frame [m], radius [m].
+        The proxy spheres, numbered body by body (the spheres of a body are consecutive):
+        frame (0 … n), centre in that frame [m], radius [m].
     solids : sequence of Solid
-        The world's solids (frame 0), then the arm's exact solids (for the witness tests).
-    pairs : (P, 3) int
-        The proxy pairs: (self flag, sphere a, solid or sphere b), grouped by exact pair.
-    exact_proxy : (E + 1,) int
-        Exact pair e owns the proxy pairs ``exact_proxy[e] : exact_proxy[e + 1]``.
+        The world's solids (frame 0; an object's shapes consecutive), then the arm's exact
+        solids (for the witness tests).
+    blocks : (E, 5) int
+        One row per exact pair: (self, a0, a1, b0, b1): spheres a0 … a1 − 1 against solids
+        (world) or spheres (self) b0 … b1 − 1. Its proxy pairs are (s, b) for s, then b,
+        ascending; the pairs of block e follow those of block e − 1.
     tests : list of E lists of (cloud, solid, inner)
         The witness tests of each exact pair: the cloud's points against the solid; ``inner``
         tests also run where the proxy clears the pair (a cloud inside a solid whose surface
@@ -313,6 +349,12 @@ class Layout:
     cloud_joint : (C,) int, clouds : list of C (points (m_c, 3), probes)
         The frame of each point cloud (the bodies', then the world shapes') and its witness
         points in that frame, the first ``probes`` of them one per connected part (:func:`cloud`).
+    supports : sequence of Solid
+        Every shape of the bodies in pairs and of the world, for the separation certificate (a
+        mesh through its convex hull's vertices).
+    sides : (E, 5) int
+        Per exact pair (a0, a1, b0, b1, convex): its two sides as ranges of ``supports``, and 1
+        when each side is a single exact convex solid.
     """
 
     def __init__(
@@ -322,11 +364,12 @@ class Layout:
         sphere_center,
         sphere_radius,
         solids,
-        pairs,
-        exact_proxy,
+        blocks,
         tests,
         cloud_joint,
         clouds,
+        supports,
+        sides,
     ):
         self.n = len(joints)
         self.placement = _floats([_pose12(j.placement) for j in joints], 12)
@@ -354,20 +397,20 @@ class Layout:
         self.solid_hull = _ints(hull)
         self.planes = _floats(np.vstack(planes), 4)
         self.triangles = _floats(np.vstack(triangles), 9)
-        pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 3)
+        blocks = np.asarray(blocks, dtype=np.int64).reshape(-1, 5)
+        rows = [
+            np.array([(own, a, b) for a in range(a0, a1) for b in range(b0, b1)], dtype=np.int64).reshape(
+                -1, 3
+            )
+            for own, a0, a1, b0, b1 in blocks.tolist()
+        ]
+        pairs = np.vstack([np.zeros((0, 3), dtype=np.int64), *rows])
         self.pair_self = _ints(pairs[:, 0])
         self.pair_a = _ints(pairs[:, 1])
         self.pair_b = _ints(pairs[:, 2])
-        ja = self.sphere_joint[self.pair_a]
-        jb = np.where(self.pair_self == 1, self.sphere_joint[self.pair_b], 0)
-        higher = ja >= jb
-        self.pair_rows = _ints(
-            np.column_stack(
-                [np.where(higher, self.pair_a, self.pair_b), np.minimum(ja, jb), np.maximum(ja, jb)]
-            ),
-        )
-        self.pair_sign = np.ascontiguousarray(np.where(higher, 1.0, -1.0))
-        self.exact_proxy = _ints(exact_proxy)
+        self.exact_block = _ints(blocks)
+        self.exact_proxy = _ints(np.cumsum([0] + [len(r) for r in rows]))
+        self.exact_ball = _floats([_sphere_balls(self, *b) for b in blocks.tolist()], 8)
         starts = np.cumsum([0] + [len(t) for t in tests])
         flat = [tb for t in tests for tb in t]
         self.exact_test = _ints(starts)
@@ -380,8 +423,17 @@ class Layout:
         self.cloud_ball = _floats([_ball(np.asarray(p, dtype=float).reshape(-1, 3)) for p, _ in clouds], 4)
         self.solid_ball = np.ascontiguousarray([_reach(s) for s in solids], dtype=float)
         self.points = _floats(np.vstack([np.zeros((0, 3)), *(p for p, _ in clouds)]), 3)
+        self.supports = tuple(supports)
+        self.supp_kind = _ints([KIND_CODES[u.kind] for u in supports])
+        self.supp_joint = _ints([u.joint for u in supports])
+        self.supp_pose = _floats([_pose12(u.pose) for u in supports], 12)
+        self.supp_dims = _floats([u.dims for u in supports], 3)
+        corners = [_hull_vertices(u) for u in supports]
+        self.supp_points = _ints(np.cumsum([0] + [len(c) for c in corners]))
+        self.hull_points = _floats(np.vstack([np.zeros((0, 3)), *corners]), 3)
+        self.exact_support = _ints(np.asarray(sides, dtype=np.int64).reshape(-1, 5))
         self.n_pairs = int(pairs.shape[0])
-        self.n_exact = len(exact_proxy) - 1
+        self.n_exact = len(blocks)
         self.struct = _Model(
             self.n,
             self.placement.ctypes.data,
@@ -403,10 +455,10 @@ class Layout:
             self.pair_a.ctypes.data,
             self.pair_b.ctypes.data,
             self.pair_self.ctypes.data,
-            self.pair_rows.ctypes.data,
-            self.pair_sign.ctypes.data,
             self.n_exact,
+            self.exact_block.ctypes.data,
             self.exact_proxy.ctypes.data,
+            self.exact_ball.ctypes.data,
             self.exact_test.ctypes.data,
             self.test_cloud.ctypes.data,
             self.test_solid.ctypes.data,
@@ -418,6 +470,14 @@ class Layout:
             self.cloud_ball.ctypes.data,
             self.solid_ball.ctypes.data,
             self.points.ctypes.data,
+            len(self.supports),
+            self.supp_kind.ctypes.data,
+            self.supp_joint.ctypes.data,
+            self.supp_pose.ctypes.data,
+            self.supp_dims.ctypes.data,
+            self.supp_points.ctypes.data,
+            self.hull_points.ctypes.data,
+            self.exact_support.ctypes.data,
         )
 
 
@@ -534,31 +594,30 @@ def _closest_on_triangles(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
     return out
 
 
-def _hull_distance(x: np.ndarray, solid: Solid) -> tuple[np.ndarray, np.ndarray]:
+def _hull_distance(x: np.ndarray, solid: Solid, below: float) -> tuple[np.ndarray, np.ndarray]:
     assert solid.planes is not None and solid.triangles is not None
     v = x @ solid.planes[:, :3].T + solid.planes[:, 3]
     face = np.argmax(v, axis=1)
     worst = v[np.arange(len(x)), face]
     g = solid.planes[face, :3].copy()
     sd = worst.copy()
-    out = worst > 0.0
-    if np.any(out):
+    out = (worst > 0.0) & (worst < below)
+    if np.any(out):  # outside: the nearest point on the boundary triangles
         xo = x[out]
         cp = _closest_on_triangles(xo, solid.triangles)
         d2 = np.sum((xo[:, None, :] - cp) ** 2, axis=-1)
-        best = np.argmin(d2, axis=1)
-        near = cp[np.arange(len(xo)), best]
-        dist, gn = _round(xo - near, g[out])
-        sd[out] = dist
-        g[out] = gn
+        near = cp[np.arange(len(xo)), np.argmin(d2, axis=1)]
+        sd[out], g[out] = _round(xo - near, g[out])
     return sd, g
 
 
-def point_distances(solid: Solid, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def point_distances(solid: Solid, x: np.ndarray, *, below: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
     """Signed distances φ (N,) [m] of points x (N, 3) (solid frame) to the solid, gradients (N, 3).
 
     The gradients are unit vectors in the solid frame; on the non-differentiable sets, the
-    choices of the module docstring.
+    choices of the module docstring. With ``below``, a hull's φ is exact only where it is below
+    that value; elsewhere it is a facet plane's distance, a lower bound ≥ ``below`` (the C code's
+    ``distance_below``).
     """
     x = np.asarray(x, dtype=float).reshape(-1, 3)
     N = len(x)
@@ -575,7 +634,7 @@ def point_distances(solid: Solid, x: np.ndarray) -> tuple[np.ndarray, np.ndarray
         v[:, 2] -= np.clip(x[:, 2], -h[:, 1], h[:, 1])
         r, g = _round(v, _X)
         return r - h[:, 0], g
-    return _hull_distance(x, solid)
+    return _hull_distance(x, solid, below)
 
 
 def _solid_frames(layout: Layout, R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -590,7 +649,8 @@ def _solid_frames(layout: Layout, R: np.ndarray, p: np.ndarray) -> tuple[np.ndar
 def signed_distances(layout: Layout, q: np.ndarray, idx: np.ndarray | None = None, *, jacobian: bool = True):
     """Proxy distances d (m,) [m] and Jacobian J (m, n) (None without ``jacobian``) at q (n,).
 
-    ``idx`` selects proxy pairs (default: all P, in order). NumPy reference of ``cd_distances``.
+    ``idx`` selects proxy pairs (default: all P, in order). NumPy reference of ``cd_distances``;
+    J is column-major (Fortran order), as the kernel writes it.
     """
     R, p, c, Jc = kinematics(layout, q, jacobian=jacobian)
     Rk, pk = _solid_frames(layout, R, p)
@@ -616,7 +676,7 @@ def signed_distances(layout: Layout, q: np.ndarray, idx: np.ndarray | None = Non
     # The joints below both spheres of a self pair move it rigidly: those columns are exactly 0.
     below = np.minimum(layout.sphere_joint[a[ss]], layout.sphere_joint[b[ss]])
     J[ss] = np.where(np.arange(layout.n) < below[:, None], 0.0, J[ss])
-    return d, J
+    return d, np.asfortranarray(J)
 
 
 def _witness_minimum(layout, frames, e: int, *, inner_only: bool, reach: float, stop: float) -> float:
@@ -637,11 +697,145 @@ def _witness_minimum(layout, frames, e: int, *, inner_only: bool, reach: float, 
         pts = layout.points[first:last]
         if not len(pts):
             continue
-        phi, _ = point_distances(layout.solids[k], (pts @ R[jc].T + p[jc] - pk[k]) @ Rk[k])
+        phi, _ = point_distances(layout.solids[k], (pts @ R[jc].T + p[jc] - pk[k]) @ Rk[k], below=reach)
         least = min(least, float(phi.min()))
         if least < stop:
             return least
     return least
+
+
+GJK_ITERATIONS = 40
+#: [m] slack of the separation certificate (the rounding of its dot products).
+SEPARATION_TOL = 1e-9
+
+
+def _support_point(solid: Solid, R: np.ndarray, p: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Return the point of a support shape (placed at R, p) farthest along v, exactly (C twin)."""
+    if solid.kind == "hull":
+        pts = _hull_vertices(solid) @ R.T + p
+        return pts[int(np.argmax(pts @ v))]
+    h = solid.dims
+    lv = R.T @ v
+    n, nxy = float(np.sqrt(lv @ lv)), float(np.hypot(lv[0], lv[1]))
+    sz = -1.0 if lv[2] < 0.0 else 1.0
+    out = np.zeros(3)
+    if solid.kind == "box":
+        out = np.where(lv < 0.0, -h, h)
+    elif solid.kind == "sphere":
+        out = h[0] * lv / n if n > 0.0 else out
+    elif solid.kind == "cylinder":
+        if nxy > 0.0:
+            out[:2] = h[0] * lv[:2] / nxy
+        out[2] = sz * h[1]
+    else:
+        out = h[0] * lv / n if n > 0.0 else out
+        out[2] += sz * h[1]
+    return R @ out + p
+
+
+def _nearest_simplex(W: list) -> tuple[np.ndarray, list, bool]:
+    """Return the point of conv(W) nearest the origin, the points carrying it, inside (C twin)."""
+    if len(W) == 1:
+        return W[0].copy(), W, False
+    if len(W) == 2:
+        d = W[1] - W[0]
+        dd = float(d @ d)
+        t = -float(W[0] @ d) / dd if dd > 0.0 else 0.0
+        if t <= 0.0:
+            return W[0].copy(), [W[0]], False
+        if t >= 1.0:
+            return W[1].copy(), [W[1]], False
+        return W[0] + t * d, W, False
+    faces = [(0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)] if len(W) == 4 else [(0, 1, 2)]
+    if len(W) == 4:
+        inside = True
+        for f in faces:
+            a, b, c, o = W[f[0]], W[f[1]], W[f[2]], W[6 - sum(f)]
+            n = np.cross(b - a, c - a)
+            inside = inside and float(n @ (o - a)) * float(-(n @ a)) > 0.0
+        if inside:
+            return np.zeros(3), W, True
+    best, v = np.inf, np.zeros(3)
+    keep: list[np.ndarray] = []
+    for f in faces:
+        cp = _closest_on_triangles(np.zeros((1, 3)), np.array([[W[i] for i in f]]))[0, 0]
+        dist = float(cp @ cp)
+        if dist < best:
+            best, v, keep = dist, cp, []
+            for i in range(3):
+                q1, q2 = W[f[(i + 1) % 3]], W[f[(i + 2) % 3]]
+                e = q2 - q1
+                ee = float(e @ e)
+                t = float((cp - q1) @ e) / ee if ee > 0.0 else 0.0
+                r = q1 + min(max(t, 0.0), 1.0) * e - cp
+                if float(r @ r) > 1e-24 * (1.0 + dist) or ee == 0.0:
+                    keep.append(W[f[i]])
+    return v, (keep or [W[i] for i in faces[0]]), False
+
+
+def gjk(layout: Layout, frames, e: int, margin: float, *, bound: bool = False) -> tuple[int, float]:
+    """GJK on the convex hulls of exact pair e's sides A and B: (verdict, lower bound) (C twin).
+
+    Without ``bound``: verdict 0 separated by ≥ margin, proven by a direction v with
+    v·w ≥ (margin + SEPARATION_TOL)·‖v‖, w the point of A − B farthest along −v (every point of
+    A − B is at least that far along v); 1 contact, only when each side is one exact convex
+    solid, by a point of A − B within margin − PROOF_TOL of the origin; 2 neither. With
+    ``bound``: run to convergence; the second value is the best lower bound max v·w/‖v‖ −
+    SEPARATION_TOL [m] on the distance between the hulls (valid whatever the iterations did; the
+    distance itself, to the tolerance, for two convex solids), the verdict 2.
+    """
+    R, p = frames[0], frames[1]
+    a0, a1, b0, b1, convex = (int(x) for x in layout.exact_support.reshape(-1, 5)[e])
+
+    def side(lo, hi, v):
+        best, out = -np.inf, np.zeros(3)
+        for u in range(lo, hi):
+            solid, j = layout.supports[u], layout.supp_joint[u]
+            x = _support_point(solid, R[j] @ solid.pose[:3, :3], R[j] @ solid.pose[:3, 3] + p[j], v)
+            if float(v @ x) > best:
+                best, out = float(v @ x), x
+        return out
+
+    v = side(a0, a1, np.array([1.0, 0.0, 0.0])) - side(b0, b1, np.array([-1.0, 0.0, 0.0]))
+    W: list = []
+    low, verdict = -np.inf, 2
+    for _ in range(GJK_ITERATIONS):
+        vv = float(v @ v)
+        if vv == 0.0:
+            verdict = 1 if convex else 2
+            break
+        nv = np.sqrt(vv)
+        if not bound and convex and nv < margin - PROOF_TOL:
+            return 1, low
+        w = side(a0, a1, -v) - side(b0, b1, v)
+        vw = float(v @ w)
+        low = max(low, vw / nv)
+        if not bound and vw / nv >= margin + SEPARATION_TOL:
+            return 0, low
+        if vv - vw <= 1e-12 * vv:
+            break
+        v, W, inside = _nearest_simplex([*W, w])
+        if inside:
+            verdict = 1 if convex else 2
+            break
+    return (2, low - SEPARATION_TOL) if bound else (verdict, low)
+
+
+def _balls_clear(layout: Layout, frames, e: int, margin: float) -> bool:
+    """Return whether the balls holding block e's sides are ≥ margin apart (C twin)."""
+    R, p, Rk, pk = frames
+    own, a0, _, b0, b1 = (int(x) for x in layout.exact_block.reshape(-1, 5)[e])
+    ball = layout.exact_ball.reshape(-1, 8)[e]
+    ja = layout.sphere_joint[a0]
+    ca = R[ja] @ ball[:3] + p[ja]
+    if own:
+        jb = layout.sphere_joint[b0]
+        return bool(np.linalg.norm(ca - (R[jb] @ ball[4:7] + p[jb])) - ball[3] - ball[7] >= margin)
+    for k in range(b0, b1):
+        phi, _ = point_distances(layout.solids[k], ((ca - pk[k]) @ Rk[k])[None])
+        if phi[0] - ball[3] < margin:
+            return False
+    return True
 
 
 def _frames(layout: Layout, q: np.ndarray):
@@ -655,12 +849,13 @@ def _proxy_minima(layout: Layout, q: np.ndarray) -> np.ndarray:
     return np.array([d[s:e].min() if e > s else np.inf for s, e in zip(starts[:-1], starts[1:], strict=True)])
 
 
-def pair_minima(layout: Layout, q: np.ndarray) -> np.ndarray:
-    """Return the proxy's proven lower bound (E,) [m] on each exact pair's distance at q.
+def pair_minima(layout: Layout, q: np.ndarray, threshold: float = -np.inf) -> np.ndarray:
+    """Return a proven lower bound (E,) [m] on each exact pair's distance at q.
 
     The pair's proxy minimum (+inf for a pair without spheres), or, where a witness point of
-    one side lies inside the other side's solid (whose surface alone the spheres cover), the
-    least of the two (≤ 0: the solids overlap).
+    one side lies inside the other side's solid (whose surface alone the spheres may cover),
+    the least of the two (≤ 0: the solids overlap); where that is below ``threshold``, the
+    larger of it and :func:`gjk`'s bound on the distance between the two sides' convex hulls.
     """
     frames = _frames(layout, q)
     low = _proxy_minima(layout, q)
@@ -668,6 +863,8 @@ def pair_minima(layout: Layout, q: np.ndarray) -> np.ndarray:
         inner = _witness_minimum(layout, frames, e, inner_only=True, reach=0.0, stop=-np.inf)
         if inner < 0.0:
             low[e] = min(low[e], inner)
+        if low[e] < threshold:
+            low[e] = max(low[e], gjk(layout, frames, e, 0.0, bound=True)[1])
     return low
 
 
@@ -684,11 +881,18 @@ def screen(layout: Layout, q: np.ndarray, margin: float) -> tuple[int, np.ndarra
     cand: list[int] = []
     bound: list[float] = []
     for e in range(layout.n_exact):
+        if _balls_clear(layout, frames, e, margin):
+            low[e] = np.inf  # the kernel does not evaluate the block
         cleared = bool(low[e] >= margin)
         wit = _witness_minimum(layout, frames, e, inner_only=cleared, reach=margin, stop=margin - PROOF_TOL)
         if wit < margin - PROOF_TOL:
             return 1, np.array(cand, dtype=np.int64), np.array(bound)
         if cleared and wit >= margin:
+            continue
+        sep, _ = gjk(layout, frames, e, margin)
+        if sep == 1:
+            return 1, np.array(cand, dtype=np.int64), np.array(bound)
+        if sep == 0:
             continue
         cand.append(e)
         bound.append(min(low[e], wit))
@@ -708,7 +912,7 @@ def library():
             lib.cd_work_size.restype = i32
             lib.cd_distances.argtypes = [ptr, ptr, i32, ptr, ptr, ptr, ptr]
             lib.cd_distances.restype = i32
-            lib.cd_pair_minima.argtypes = [ptr, ptr, ptr, ptr]
+            lib.cd_pair_minima.argtypes = [ptr, ptr, dbl, ptr, ptr]
             lib.cd_pair_minima.restype = i32
             lib.cd_screen.argtypes = [ptr, ptr, dbl, ptr, ptr, ptr, ptr]
             lib.cd_screen.restype = i32
@@ -746,7 +950,7 @@ class Kernel:
         if self.lib is None:
             return None if self._bad(q) else signed_distances(layout, q, idx, jacobian=jacobian)
         d = np.empty(m)
-        J = np.zeros((m, layout.n)) if jacobian else None
+        J = np.zeros((m, layout.n), order="F") if jacobian else None
         code = self.lib.cd_distances(
             self._ref,
             q.ctypes.data,
@@ -758,12 +962,14 @@ class Kernel:
         )
         return None if code < 0 else (d, J)
 
-    def minima(self, q: np.ndarray) -> np.ndarray | None:
-        """Return the proxy minimum of each exact pair (E,), or None for a bad q."""
+    def minima(self, q: np.ndarray, threshold: float = -np.inf) -> np.ndarray | None:
+        """Return the lower bounds of :func:`pair_minima` (E,), or None for a bad q."""
         if self.lib is None:
-            return None if self._bad(q) else pair_minima(self.layout, q)
+            return None if self._bad(q) else pair_minima(self.layout, q, threshold)
         out = np.empty(self.layout.n_exact)
-        code = self.lib.cd_pair_minima(self._ref, q.ctypes.data, out.ctypes.data, self._work.ctypes.data)
+        code = self.lib.cd_pair_minima(
+            self._ref, q.ctypes.data, threshold, out.ctypes.data, self._work.ctypes.data
+        )
         return None if code < 0 else out
 
     def screen(self, q: np.ndarray, margin: float):
