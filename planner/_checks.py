@@ -37,6 +37,10 @@ constant                value       what it bounds
 ``MAX_BATCH``           1 000 000   configurations of one vectorized FK call
 ``MAX_ELEMENTS``        50 000 000  numbers of any one array argument (400 MB)
 ``MAX_JOINTS``          100         joints of an arm, variables of a projection QP
+``MAX_RESTARTS``        10 000      random starts of one numeric IK solve
+``MAX_ITERATIONS``      10 000      the patience (iterations without progress) of
+                                    one numeric search
+``MAX_SEED``            2**63 − 1   a random seed (a non-negative 64-bit integer)
 ``MAX_MAGNITUDE``       1e6         a joint value, coordinate or per-step quantity
                                     [rad, m]: larger is refused, so that no sum or
                                     product of a few of them overflows
@@ -83,6 +87,9 @@ __all__ = [
     "MAX_BATCH",
     "MAX_ELEMENTS",
     "MAX_JOINTS",
+    "MAX_RESTARTS",
+    "MAX_ITERATIONS",
+    "MAX_SEED",
     "MAX_MAGNITUDE",
     "MIN_WEIGHT",
     "MAX_WEIGHT",
@@ -134,6 +141,9 @@ MAX_PATH_LENGTH = 4096
 MAX_BATCH = 1_000_000
 MAX_ELEMENTS = 50_000_000
 MAX_JOINTS = 100
+MAX_RESTARTS = 10_000
+MAX_ITERATIONS = 10_000
+MAX_SEED = 2**63 - 1
 MAX_MAGNITUDE = 1e6
 MIN_WEIGHT = 1e-9
 MAX_WEIGHT = 1e9

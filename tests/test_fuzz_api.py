@@ -1664,34 +1664,9 @@ def _show(failures: dict[str, str]) -> str:
     return "\n".join(f"{k}\n    {v}" for k, v in sorted(failures.items()))
 
 
-#: Failures of modules that another branch owns, found by the IK rows when they were added
-#: (issue 18, families 2, 3 and 6 are fixing those modules): (row prefix, file of the
-#: innermost planner frame). The numeric IK converts its target with np.asarray, not the
-#: validation layer (a list with a string: ValueError; a 400-digit integer: OverflowError),
-#: and does not bound it (1e300: overflow); the SRS solver does not bound a pose's
-#: translation (1e300: overflow in its arm-angle setup) nor check ``per_interval``.
-#: :func:`test_the_failures_left_elsewhere_are_fixed` fails once they are all gone: then
-#: remove this table.
-KNOWN_ELSEWHERE = [
-    ("ik.solve_numeric[", f"planner{os.sep}ik{os.sep}numeric.py"),
-    ("ik.srs.", f"planner{os.sep}ik{os.sep}srs{os.sep}"),
-]
-
-
-def _elsewhere(signature: str) -> bool:
-    row, _, where = signature.partition(": ")
-    return any(row.startswith(prefix) and f" at {path}" in where for prefix, path in KNOWN_ELSEWHERE)
-
-
 def test_api_fuzz_raises_only_planner_errors(fuzz_failures):
-    """Every row: no failure signature (beside those of :data:`KNOWN_ELSEWHERE`)."""
-    ours = {k: v for k, v in fuzz_failures.items() if not _elsewhere(k)}
-    assert ours == {}, _show(ours)
-
-
-@pytest.mark.xfail(strict=True, reason="planner/ik/srs and planner/ik/numeric.py still fail the fuzz")
-def test_the_failures_left_elsewhere_are_fixed(fuzz_failures):
-    assert not any(_elsewhere(k) for k in fuzz_failures), _show(fuzz_failures)
+    """Every row: no failure signature at all."""
+    assert fuzz_failures == {}, _show(fuzz_failures)
 
 
 def test_the_table_covers_the_entry_points():

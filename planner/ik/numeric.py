@@ -56,8 +56,18 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from planner._checks import as_pose, as_vector
-from planner.errors import InvalidInput, NotConverged, SolverError, Unreachable
+from planner._checks import (
+    MAX_ITERATIONS,
+    MAX_MAGNITUDE,
+    MAX_RESTARTS,
+    MAX_SEED,
+    MIN_TOL,
+    as_target,
+    check_count,
+    check_flag,
+    check_positive,
+)
+from planner.errors import NotConverged, SolverError, Unreachable
 from planner.ik import numeric_lm
 
 __all__ = ["solve_numeric"]
@@ -278,19 +288,40 @@ def _is_rigid(v: list) -> bool:
 
 
 def _as_target(target) -> np.ndarray:
-    """Return the target as a position (3,) or a rigid pose (4, 4).
+    """Return the target as a position (3,) or a rigid pose (4, 4) [m], within ±MAX_MAGNITUDE.
 
-    Cheap checks first, the
-    validation layer (which raises with the reason) when they do not all pass.
+    A float64 ndarray whose entries are finite, whose position is within ±MAX_MAGNITUDE
+    and, for a pose, whose 16 entries form a rigid transform (:func:`_is_rigid`) is taken
+    as it is (scalar checks, no array temporaries); anything else goes to the validation
+    layer (:func:`planner._checks.as_target`), which converts it or raises InvalidInput
+    saying what is wrong. The bound keeps every square and product of the search finite.
     """
-    arr = np.asarray(target, dtype=float) if not isinstance(target, (str, bytes)) else None
-    if arr is not None and arr.shape in ((3,), (4, 4)):
-        v = arr.ravel().tolist()
-        if math.isfinite(sum(v)) and (arr.shape == (3,) or _is_rigid(v)):  # a NaN or ±inf makes the sum one
-            return np.ascontiguousarray(arr)
-        return as_pose(arr, "target") if arr.shape == (4, 4) else as_vector(arr, 3, "target")
-    shape = None if arr is None else arr.shape
-    raise InvalidInput(f"target must be a position (3,) or a pose (4, 4), got shape {shape}")
+    if type(target) is np.ndarray and target.dtype == np.float64 and target.shape in ((3,), (4, 4)):
+        v = target.ravel().tolist()
+        p = v if len(v) == 3 else v[3:12:4]
+        # a NaN or ±inf makes the sum one; a NaN fails every comparison
+        if math.isfinite(sum(v)) and sum(map(abs, p)) <= MAX_MAGNITUDE and (len(v) == 3 or _is_rigid(v)):
+            return np.ascontiguousarray(target)
+    return as_target(target, "target", bound=MAX_MAGNITUDE)
+
+
+def _as_q0(arm, q0) -> np.ndarray:
+    """Return q0 as a float array (n,) within ±MAX_MAGNITUDE (else :meth:`Arm.check_q` raises).
+
+    A float64 ndarray (n,) whose absolute entries sum to at most MAX_MAGNITUDE (so each is
+    finite and within the bound) is taken as it is; anything else goes to ``check_q``.
+    """
+    if type(q0) is np.ndarray and q0.dtype == np.float64 and q0.shape == (arm.n,):
+        if sum(map(abs, q0.tolist())) <= MAX_MAGNITUDE:  # NaN and inf fail
+            return q0
+    return arm.check_q(q0, "q0")
+
+
+def _as_count(value, name: str, *, min: int, cap: int) -> int:
+    """Return a Python int min ≤ value ≤ cap as it is, else :func:`planner._checks.check_count`'s verdict."""
+    if type(value) is int and min <= value <= cap:
+        return value
+    return check_count(value, name, min=min, cap=cap)
 
 
 def solve_numeric(
@@ -312,22 +343,24 @@ def solve_numeric(
     arm : Arm
         Any arm (HOAP-2, ARMAR, URDF).
     target : array (3,) or (4, 4)
-        Hand position [m] or hand pose (rigid 4×4 transform) in the base frame.
+        Hand position [m] or hand pose (rigid 4×4 transform) in the base frame, its
+        coordinates within ±MAX_MAGNITUDE = 1e6 m (:mod:`planner._checks`).
     q0 : array (n,)
-        Reference configuration [rad]: the solution is the nearest to it (eq. 5 of
+        Reference configuration [rad], entries within ±1e6: the solution is the nearest to it (eq. 5 of
         Hersch & Billard) when ``nearest``; also the first starting point.
     tol : float
-        Accepted error ‖e‖ (m and rad).
+        Accepted error ‖e‖ (m and rad), ≥ MIN_TOL = 1e-12.
     max_iter : int
         Patience of phase 1: a start is abandoned after this many iterations without
         halving the error (at most 20 · max_iter iterations per start). When no start
         succeeds, the same starts are searched again with 5 · max_iter (slow but steady
-        convergence, e.g. near a singularity).
+        convergence, e.g. near a singularity). An integer 1 … MAX_ITERATIONS = 10 000.
     restarts : int
         Random in-limit starting points tried, one after the other, when the search from
-        q0 fails.
+        q0 fails: an integer 0 … MAX_RESTARTS = 10 000.
     seed : int
-        Seed of the restart sampler (``numpy.random.default_rng(seed)``).
+        Seed of the restart sampler (``numpy.random.default_rng(seed)``): an integer
+        0 … 2⁶³ − 1.
     nearest : bool
         Run phase 2, the descent to a locally nearest solution to q0 (default). With
         False, the first in-limit solution found is returned (any solution: the fastest).
@@ -346,7 +379,10 @@ def solve_numeric(
     Raises
     ------
     InvalidInput
-        Bad target or q0 shape, non-finite values, a non-rigid pose, bad options.
+        Bad target or q0 shape, non-finite values, a non-rigid pose, a target coordinate
+        or a q0 entry beyond ±1e6 (refused before any arithmetic, which it could overflow),
+        bad options (a count that is not an integer in its range, a flag that is not a
+        bool); the message names the argument and the rule.
     Unreachable
         Only with a proof: the target position is farther from the first joint than
         the sum of the link lengths (:func:`_reach_bound`), or a branch-and-bound over
@@ -359,15 +395,17 @@ def solve_numeric(
         is not proved unreachable (e.g. a pose near a singularity whose search stalled).
         A :class:`~planner.errors.SolverError`, not an Unreachable.
     """
-    q0_arr = np.asarray(q0, dtype=float) if isinstance(q0, np.ndarray) else None
-    if q0_arr is None or q0_arr.shape != (arm.n,) or not np.isfinite(q0_arr).all():
-        q0_arr = arm.check_q(q0, "q0")
-    q0 = q0_arr
+    q0 = _as_q0(arm, q0)
     target_arr = _as_target(target)
-    if not (np.isfinite(tol) and tol > 0):
-        raise InvalidInput(f"tol must be a positive number, got {tol!r}")
-    if int(max_iter) < 1 or int(restarts) < 0:
-        raise InvalidInput(f"max_iter must be ≥ 1 and restarts ≥ 0, got {max_iter!r}, {restarts!r}")
+    if not (type(tol) is float and MIN_TOL <= tol < math.inf):
+        tol = check_positive(tol, "tol", min=MIN_TOL)
+    max_iter = _as_count(max_iter, "max_iter", min=1, cap=MAX_ITERATIONS)
+    restarts = _as_count(restarts, "restarts", min=0, cap=MAX_RESTARTS)
+    seed = _as_count(seed, "seed", min=0, cap=MAX_SEED)
+    if nearest is not True and nearest is not False:
+        nearest = check_flag(nearest, "nearest")
+    if closed_form is not True and closed_form is not False:
+        closed_form = check_flag(closed_form, "closed_form")
 
     verdict = None  # a closed form's Unreachable without a proof: stands if the search finds nothing
     if closed_form and target_arr.shape == (4, 4):
@@ -383,7 +421,7 @@ def solve_numeric(
                 if getattr(refusal, "proved", False):
                     raise
                 verdict = refusal
-                restarts = min(int(restarts), _UNPROVED_RESTARTS)
+                restarts = min(restarts, _UNPROVED_RESTARTS)
 
     prob = _Problem(arm, target_arr)
     kind = "pose" if prob.pose else "position"
@@ -412,20 +450,16 @@ def solve_numeric(
     # answer keeps room for the two FKs' rounding and is never refused by its own check.
     inner = 0.5 * tol
     if lib is not None:  # both rounds and the nearest phase in C (which clips q0 into the limits)
-        q, err, over = _compiled_search(search, q0, inner, int(max_iter), int(restarts), seed, nearest)
+        q, err, over = _compiled_search(search, q0, inner, max_iter, restarts, seed, nearest)
         if err <= inner:
             return _verified(prob, q, tol)
     else:
         start = np.clip(q0, arm.lower, arm.upper)
-        q, err, over = _search(
-            search, arm, start, rng, tol=inner, patience=int(max_iter), restarts=int(restarts)
-        )
+        q, err, over = _search(search, arm, start, rng, tol=inner, patience=max_iter, restarts=restarts)
         if err > inner and verdict is None:  # slow but steady convergence (near a singularity): more patience
             rngs.clear()
-            patience = _SLOW_ROUND * int(max_iter)
-            q, err, over = _search(
-                search, arm, start, rng, tol=inner, patience=patience, restarts=int(restarts)
-            )
+            patience = _SLOW_ROUND * max_iter
+            q, err, over = _search(search, arm, start, rng, tol=inner, patience=patience, restarts=restarts)
         if err <= inner:
             if nearest:
                 q = search.nearest(q, q0, tol=inner, max_iter=_NEAREST_ITER)

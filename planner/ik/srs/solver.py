@@ -12,7 +12,15 @@ import math
 
 import numpy as np
 
-from planner._checks import as_matrix, as_pose, as_vector, check_number
+from planner._checks import (
+    MAX_MAGNITUDE,
+    MAX_SAMPLES,
+    as_matrix,
+    as_pose,
+    as_vector,
+    check_count,
+    check_number,
+)
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.interval_sets import merge_intervals
 from planner.ik.polish import Polisher
@@ -103,20 +111,21 @@ class SrsIK:
 
     # -- inputs ---------------------------------------------------------------------
     def _pose(self, T, name: str = "T") -> np.ndarray:
-        """Return the pose T (4, 4) as floats.
+        """Return the pose T (4, 4) as floats, its translation within ±MAX_MAGNITUDE [m].
 
-        With the compiled path a float64 (4, 4) array is passed on as it
-        is (the C checks it is rigid and the caller then calls :meth:`_refuse`).
+        With the compiled path a float64 (4, 4) array with its translation within the bound
+        (:func:`_plain_pose`) is passed on as it is (the C checks it is rigid and the caller
+        then calls :meth:`_refuse`). The bound (1e6 m, as every coordinate of the toolkit)
+        keeps every square of the closed form finite; farther poses raise InvalidInput.
         """
-        if type(T) is np.ndarray and T.shape == (4, 4) and T.dtype == np.float64:
-            if self._native is not None or not _not_rigid(T[None])[0]:
-                return T
-        return as_pose(T, name)
+        if _plain_pose(T) and (self._native is not None or not _not_rigid(T[None])[0]):
+            return T
+        return as_pose(T, name, bound=MAX_MAGNITUDE)
 
     @staticmethod
     def _refuse(T, name: str = "T"):
         """Raise the InvalidInput of a pose the compiled path found not rigid."""
-        as_pose(T, name)
+        as_pose(T, name, bound=MAX_MAGNITUDE)
         raise InvalidInput(
             f"{name} is not a rigid transform (orthonormal rotation, det +1, last row 0 0 0 1)"
         )
@@ -130,7 +139,7 @@ class SrsIK:
         limits gives k = 0 (use :meth:`intervals`).
         """
         nat = self._native
-        if nat is not None and type(T) is np.ndarray and T.shape == (4, 4) and T.dtype == np.float64:
+        if nat is not None and _plain_pose(T):
             if type(psi) is not float:
                 psi = check_number(psi, "psi [rad]")
             if psi - psi == 0.0:  # finite
@@ -170,7 +179,7 @@ class SrsIK:
         ``q[i, b]`` is branch b for pose i at ψs[i]; ``ok[i, b]`` says it exists, is within
         the limits and reproduces the pose (forward kinematics); where not ok, q is NaN.
         """
-        Ts = as_matrix(Ts, (-1, 4, 4), "Ts")
+        Ts = as_matrix(Ts, (-1, 4, 4), "Ts", bound=MAX_MAGNITUDE)
         psi = as_vector(psis, Ts.shape[0], "psis")
         bad = _not_rigid(Ts)
         if bad.any():
@@ -254,14 +263,13 @@ class SrsIK:
         ``per_interval`` evenly spaced ψ per interval and branch, both ends included.
         Raises :class:`Unreachable` when the pose has no solution within the limits.
         """
-        if isinstance(per_interval, bool) or int(per_interval) < 1:
-            raise InvalidInput(f"per_interval must be ≥ 1, got {per_interval!r}")
+        count = check_count(per_interval, "per_interval", min=1, cap=MAX_SAMPLES)
         T = self._pose(T)
         per = self.branch_intervals(T)
         out, exact = [], []
         for b, ivs in enumerate(per):
             for lo, hi in ivs:
-                psi = np.linspace(lo, hi, int(per_interval)) if hi > lo else np.array([lo])
+                psi = np.linspace(lo, hi, count) if hi > lo else np.array([lo])
                 q, ok, strict = self._solve_rows(T[None], psi[None])
                 out.append(q[0, ok[0, :, b], b])
                 exact.append(strict[0, ok[0, :, b], b])
@@ -460,7 +468,7 @@ class SrsIK:
         """
         from planner.ik.tracking import _exp_rotation, _log_rotation, _own_step
 
-        Ts = as_matrix(Ts, (-1, 4, 4), "Ts")
+        Ts = as_matrix(Ts, (-1, 4, 4), "Ts", bound=MAX_MAGNITUDE)
         if Ts.shape[0] < 1:
             raise InvalidInput("Ts must hold at least one pose, shape (N, 4, 4) with N ≥ 1")
         if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -595,7 +603,7 @@ class SrsIK:
 
     def why_unreachable(self, T) -> str:
         """Explain in a sentence why T has no solution: out of reach, or which joint limits."""
-        T = as_pose(T)
+        T = as_pose(T, bound=MAX_MAGNITUDE)
         ps = self.form.setup(T[None])
         G = T @ self.form.Minv
         W = G[:3, :3] @ self.form.W0 + G[:3, 3]
@@ -636,11 +644,26 @@ def _wrap_pi(x):
     return np.mod(np.asarray(x) + math.pi, 2.0 * math.pi) - math.pi
 
 
+def _plain_pose(T) -> bool:
+    """Whether T is a float64 ndarray (4, 4) with its translation within ±MAX_MAGNITUDE [m] (NaN: no)."""
+    if type(T) is not np.ndarray or T.shape != (4, 4) or T.dtype != np.float64:
+        return False
+    x, y, z = T[:3, 3].tolist()
+    return abs(x) <= MAX_MAGNITUDE and abs(y) <= MAX_MAGNITUDE and abs(z) <= MAX_MAGNITUDE
+
+
 def _not_rigid(Ts: np.ndarray) -> np.ndarray:
-    """(N,) True where Ts[i] is not a rigid transform (tolerance as planner._checks.as_pose)."""
+    """(N,) True where Ts[i] is not a rigid transform (tolerance as planner._checks.as_pose).
+
+    A rotation entry beyond ±(1 + 1e-6) (or not finite) is refused before RᵀR is formed, so
+    that no product of extreme finite entries overflows.
+    """
     R = Ts[:, :3, :3]
-    gram = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-2, -1))
     bad = ~np.isfinite(Ts).all(axis=(-2, -1))
+    with np.errstate(invalid="ignore"):
+        bad |= ~(np.abs(R).max(axis=(-2, -1)) <= 1.0 + 1e-6)
+    R = np.where(bad[:, None, None], 0.0, R)
+    gram = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-2, -1))
     with np.errstate(invalid="ignore"):
         bad |= ~(gram <= 1e-6) | ~(np.linalg.det(R) > 0)
         bad |= ~(np.abs(Ts[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) <= 1e-6)
