@@ -41,6 +41,9 @@ constant                value       what it bounds
 ``MAX_ITERATIONS``      10 000      the patience (iterations without progress) of
                                     one numeric search
 ``MAX_SEED``            2**63 − 1   a random seed (a non-negative 64-bit integer)
+``MAX_PER_INTERVAL``    10 000      samples of the redundancy parameter per feasible
+                                    interval of a closed-form ``solve_all`` (~4 s
+                                    and ~200 000 rows for the iiwa at the cap)
 ``MAX_MAGNITUDE``       1e6         a joint value, coordinate or per-step quantity
                                     [rad, m]: larger is refused, so that no sum or
                                     product of a few of them overflows
@@ -90,6 +93,7 @@ __all__ = [
     "MAX_RESTARTS",
     "MAX_ITERATIONS",
     "MAX_SEED",
+    "MAX_PER_INTERVAL",
     "MAX_MAGNITUDE",
     "MIN_WEIGHT",
     "MAX_WEIGHT",
@@ -144,6 +148,7 @@ MAX_JOINTS = 100
 MAX_RESTARTS = 10_000
 MAX_ITERATIONS = 10_000
 MAX_SEED = 2**63 - 1
+MAX_PER_INTERVAL = 10_000
 MAX_MAGNITUDE = 1e6
 MIN_WEIGHT = 1e-9
 MAX_WEIGHT = 1e9

@@ -6,9 +6,9 @@ shapes, NaN/inf, extreme finite values ±1e308, 1e300, 5e-324 and -0.0, 10**400,
 str, None, ndarray subclasses — np.matrix, a subclass of the fuzz's own, masked arrays
 with and without a masked entry, a memmap —, object arrays, huge counts, empty arrays,
 lists of mixed types, hostile files and paths) and calls the entry point with NumPy
-warnings turned into errors. The rows cover the robots, the closed-form IK of ARMAR and
-of the SRS arms, the numeric IK, the control, the metrics, the trajectories and the
-kinematics. An example passes when
+warnings turned into errors. The rows cover the robots, the closed-form IK of ARMAR, of
+the SRS arms and of the Panda, the numeric IK, the control, the metrics, the trajectories
+and the kinematics. An example passes when
 
 * the call raises a :class:`planner.PlannerError`, or
 * it returns a result that the row's ``check`` accepts (finite numbers of the right
@@ -44,6 +44,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from decimal import Decimal
 from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -1389,7 +1390,12 @@ KINEMATICS_ROWS = [
 
 # -- inverse kinematics -------------------------------------------------------------------
 IIWA = pl.robots.iiwa14()
-IK_SOLVERS = {"armar": (ARMAR, pl.ik.ArmarIK(ARMAR)), "srs": (IIWA, pl.ik.analytic(IIWA))}
+PANDA = pl.robots.from_urdf(Path(__file__).parent / "data" / "mbm" / "panda" / "panda.urdf", tip="panda_hand")
+IK_SOLVERS = {
+    "armar": (ARMAR, pl.ik.ArmarIK(ARMAR)),
+    "srs": (IIWA, pl.ik.analytic(IIWA)),
+    "panda": (PANDA, pl.ik.analytic(PANDA)),
+}
 _IK_RNG = np.random.default_rng(18)
 FAR = (1e308, -1e308, 1e300, 1e7, _checks.MAX_MAGNITUDE, 5e-324, -0.0)  # translations of a pose
 
@@ -1554,7 +1560,7 @@ IK_ROWS += [
             lambda q, c: finite(q, (c.args[0].n,)) is not None,
             examples=40,
         )
-        for _a in (HOAP, ARMAR, IIWA)
+        for _a in (HOAP, ARMAR, IIWA, PANDA)
     ],
 ]
 TABLE: list[Row] = ROBOT_ROWS + CONTROL_ROWS + METRIC_ROWS + TRAJECTORY_ROWS + KINEMATICS_ROWS + IK_ROWS
@@ -1684,7 +1690,7 @@ def test_the_table_covers_the_entry_points():
         assert f"kinematics.{fn}" in names, fn
     for fn in ("model_from_dh", "model_from_axes"):
         assert f"robots.chains.{fn}" in names
-    for kind in ("armar", "srs"):
+    for kind in ("armar", "srs", "panda"):
         for method in (
             "solve",
             "solve_batch",

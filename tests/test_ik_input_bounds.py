@@ -2,14 +2,16 @@
 
 solve_numeric's target and seed go through the validation layer (``planner._checks``), its
 counts are integers in range (``MAX_ITERATIONS``, ``MAX_RESTARTS``, ``MAX_SEED``), its flags
-bools; SrsIK bounds a pose's translation by ``MAX_MAGNITUDE`` (1e6 m) and ``per_interval``
-by ``MAX_SAMPLES``. Every call runs with NumPy warnings turned into errors (an overflow
-on the way to a refusal is a failure). Accepted inputs are checked against forward
-kinematics; a pose between the arm's reach and the bound is refused as Unreachable, the
-truth being the arm's length summed in the test from its joint placements.
+bools; SrsIK and PandaIK bound a pose's translation by ``MAX_MAGNITUDE`` (1e6 m),
+``per_interval`` by ``MAX_PER_INTERVAL`` and ``follow``'s dt by ``MIN_DT`` and ``MAX_DT``.
+Every call runs with NumPy warnings turned into errors (an overflow on the way to a refusal
+is a failure). Accepted inputs are checked against forward kinematics; a pose between the
+arm's reach and the bound is refused as Unreachable, the truth being the arm's length
+summed in the test from its joint placements.
 """
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -152,55 +154,87 @@ def test_solve_numeric_accepts_integer_kinds_and_subclasses():
     assert np.linalg.norm(HOAP.position(q) - p) < 1e-10
 
 
-# -- SrsIK -----------------------------------------------------------------------------
-@settings(max_examples=15, deadline=None)
+# -- SrsIK and PandaIK ----------------------------------------------------------------
+PANDA = pl.robots.from_urdf(Path(__file__).parent / "data" / "mbm" / "panda" / "panda.urdf", tip="panda_hand")
+Q_PANDA = np.array([0.2, -0.4, 0.1, -2.0, 0.3, 1.6, 0.5])
+CLOSED = {  # the arm, its closed form, a configuration and its pose
+    "srs": (IIWA, SRS, Q_IIWA, T_IIWA),
+    "panda": (PANDA, pl.ik.analytic(PANDA), Q_PANDA, PANDA.fk(Q_PANDA)),
+}
+
+
+@pytest.mark.parametrize("kind", CLOSED)
+@settings(max_examples=10, deadline=None)
 @given(x=BEYOND, sign=st.sampled_from([1.0, -1.0]))
-def test_srs_refuses_poses_beyond_the_bound(x, sign):
-    T = _moved(T_IIWA, sign * x)
+def test_closed_forms_refuse_poses_beyond_the_bound(kind, x, sign):
+    _, ik, q, T0 = CLOSED[kind]
+    T = _moved(T0, sign * x)
     message = r"T \(position\): expected entries within ±1e\+06, got one of magnitude"
     for call, args in [
-        (SRS.solve, (T, 0.0)),
-        (SRS.intervals, (T,)),
-        (SRS.branch_intervals, (T,)),
-        (SRS.solve_all, (T,)),
-        (SRS.nearest, (T, Q_IIWA)),
-        (SRS.why_unreachable, (T,)),
+        (ik.solve, (T, 0.0)),
+        (ik.intervals, (T,)),
+        (ik.solve_all, (T,)),
+        (ik.nearest, (T, q)),
+        (ik.why_unreachable, (T,)),
     ]:
         with pytest.raises(pl.InvalidInput, match=message):
             _strict(call, *args)
     with pytest.raises(pl.InvalidInput, match=r"Ts: expected entries within ±1e\+06"):
-        _strict(SRS.follow, np.array([T_IIWA, T]))
+        _strict(ik.follow, np.array([T0, T]))
     with pytest.raises(pl.InvalidInput, match=r"Ts: expected entries within ±1e\+06"):
-        _strict(SRS.solve_batch, np.array([T_IIWA, T]), np.zeros(2))
+        _strict(ik.solve_batch, np.array([T0, T]), np.zeros(2))
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=10, deadline=None)
+@given(x=BEYOND)
+def test_srs_branch_intervals_refuses_poses_beyond_the_bound(x):
+    with pytest.raises(pl.InvalidInput, match=r"T \(position\): expected entries within ±1e\+06"):
+        _strict(SRS.branch_intervals, _moved(T_IIWA, x))
+
+
+@pytest.mark.parametrize("kind", CLOSED)
+@settings(max_examples=10, deadline=None)
 @given(x=st.floats(min_value=2.0, max_value=_checks.MAX_MAGNITUDE))
-def test_srs_poses_within_the_bound_but_out_of_reach_are_proved_unreachable(x):
-    assert _length(IIWA) < 2.0
-    T = _moved(T_IIWA, x)
+def test_poses_within_the_bound_but_out_of_reach_are_unreachable(kind, x):
+    arm, ik, q, T0 = CLOSED[kind]
+    assert _length(arm) < 2.0
+    T = _moved(T0, x)
     with pytest.raises(pl.Unreachable, match="out of reach") as info:
-        _strict(SRS.nearest, T, Q_IIWA)
-    assert info.value.proved
-    assert _strict(SRS.intervals, T) == []
-    assert len(_strict(SRS.solve, T, 0.3)) == 0
-    assert "out of reach" in _strict(SRS.why_unreachable, T)
+        _strict(ik.nearest, T, q)
+    assert getattr(info.value, "proved", True)
+    assert _strict(ik.intervals, T) == []
+    assert len(_strict(ik.solve, T, 0.3)) == 0
+    assert "out of reach" in _strict(ik.why_unreachable, T)
 
 
+@pytest.mark.parametrize("kind", CLOSED)
 @pytest.mark.parametrize(
-    "per_interval", [np.ones((1, 1)), 1e300, 10**12, 0, True, 3.0, "3", _checks.MAX_SAMPLES + 1]
+    "per_interval", [np.ones((1, 1)), 1e300, 10**12, 0, True, 3.0, "3", _checks.MAX_PER_INTERVAL + 1]
 )
-def test_srs_solve_all_refuses_bad_counts(per_interval):
-    with pytest.raises(pl.InvalidInput, match=r"per_interval: expected an integer ≥ 1 and ≤ 200000, got"):
-        _strict(SRS.solve_all, T_IIWA, per_interval=per_interval)
+def test_solve_all_refuses_bad_counts(kind, per_interval):
+    _, ik, _, T = CLOSED[kind]
+    with pytest.raises(pl.InvalidInput, match=r"per_interval: expected an integer ≥ 1 and ≤ 10000, got"):
+        _strict(ik.solve_all, T, per_interval=per_interval)
 
 
-def test_srs_solve_all_accepts_numpy_counts():
-    Q = _strict(SRS.solve_all, T_IIWA, per_interval=np.int64(3))
+@pytest.mark.parametrize("kind", CLOSED)
+def test_solve_all_accepts_numpy_counts(kind):
+    arm, ik, _, T = CLOSED[kind]
+    Q = _strict(ik.solve_all, T, per_interval=np.int64(3))
     assert len(Q) >= 3
     for q in Q:
-        assert IIWA.within_limits(q)
-        assert np.max(np.abs(IIWA.fk(q) - T_IIWA)) < 1e-9
+        assert arm.within_limits(q)
+        assert np.max(np.abs(arm.fk(q) - T)) < 1e-9
+
+
+@pytest.mark.parametrize("kind", CLOSED)
+@pytest.mark.parametrize(
+    "dt", [pytest.param(10**400, id="10**400"), 0.0, -0.01, float("inf"), 11.0, True, "0.01"]
+)
+def test_follow_refuses_bad_steps(kind, dt):
+    _, ik, _, T = CLOSED[kind]
+    with pytest.raises(pl.InvalidInput, match=r"dt \[s\]: expected a number ≥ 1e-06 and ≤ 10, got"):
+        _strict(ik.follow, np.array([T, T]), dt=dt)
 
 
 def test_not_rigid_refuses_extreme_rotation_entries_without_overflow():

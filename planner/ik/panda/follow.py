@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from planner._checks import as_matrix
+from planner._checks import MAX_DT, MAX_MAGNITUDE, MIN_DT, as_matrix, as_pose, check_positive
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.trajectory import Trajectory
 
@@ -38,11 +38,11 @@ def follow(ik, Ts, *, q0=None, dt: float = 0.01) -> Trajectory:
     ----------
     ik : PandaIK
     Ts : array (N, 4, 4)
-        Hand poses in the base frame, one per sample.
+        Hand poses in the base frame, one per sample, entries within ±MAX_MAGNITUDE (1e6 m).
     q0 : array (7,), optional
         Sample 0 is the solution of T_0 nearest to it (default: mid-range).
     dt : float
-        Sample period [s]: the trajectory's t = i·dt.
+        Sample period [s]: the trajectory's t = i·dt, within [MIN_DT, MAX_DT] = [1e-6, 10].
 
     Returns
     -------
@@ -56,13 +56,10 @@ def follow(ik, Ts, *, q0=None, dt: float = 0.01) -> Trajectory:
     Unreachable
         With ``index`` = the first sample that has no solution within the limits.
     """
-    Ts = as_matrix(Ts, (-1, 4, 4), "Ts")
+    Ts = as_matrix(Ts, (-1, 4, 4), "Ts", bound=MAX_MAGNITUDE)
     if Ts.shape[0] < 1:
         raise InvalidInput("Ts must hold at least one pose, shape (N, 4, 4) with N ≥ 1")
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-        raise InvalidInput(f"dt must be a positive time step in seconds, got {dt!r}")
-    from planner._checks import as_pose
-
+    dt = check_positive(dt, "dt [s]", min=MIN_DT, max=MAX_DT)
     poses = [as_pose(Ts[i], f"Ts[{i}]") for i in range(Ts.shape[0])]
     n = len(poses)
     ref = 0.5 * (ik.lower + ik.upper) if q0 is None else ik.arm.check_q(q0, "q0")

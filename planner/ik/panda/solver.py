@@ -14,7 +14,15 @@ import math
 
 import numpy as np
 
-from planner._checks import MAX_MAGNITUDE, as_matrix, as_pose, as_vector, check_number
+from planner._checks import (
+    MAX_MAGNITUDE,
+    MAX_PER_INTERVAL,
+    as_matrix,
+    as_pose,
+    as_vector,
+    check_count,
+    check_number,
+)
 from planner.errors import InvalidInput, Unreachable
 from planner.ik.panda import native
 from planner.ik.panda.closed_form import (
@@ -158,8 +166,8 @@ class PandaIK:
                 return rows
             if k <= -3:
                 return self._verified(T, rows, "solve")  # raises SolverError with the details
-            as_pose(T, "T")  # k = −1: not a rigid transform; as_pose says why
-        T = as_pose(T, "T")
+            as_pose(T, "T", bound=MAX_MAGNITUDE)  # k = −1: not a rigid transform; as_pose says why
+        T = as_pose(T, "T", bound=MAX_MAGNITUDE)
         t = check_number(q7, "q7 [rad]")
         if c is not None:
             k, rows = c.solve(np.ascontiguousarray(T), t, -1.0)
@@ -173,7 +181,7 @@ class PandaIK:
         ``q[i, b]`` is branch b for pose i at q7s[i]; ``ok[i, b]`` says it exists, is within
         the limits and reproduces the pose; where not ok, q is NaN.
         """
-        Ts = as_matrix(Ts, (-1, 4, 4), "Ts")
+        Ts = as_matrix(Ts, (-1, 4, 4), "Ts", bound=MAX_MAGNITUDE)
         t = as_vector(q7s, Ts.shape[0], "q7s")
         _check_rigid(Ts)
         if self._c is not None:
@@ -192,7 +200,7 @@ class PandaIK:
 
         The NumPy reference, :func:`planner.ik.panda.intervals.scan`.
         """
-        T = as_pose(T, "T")
+        T = as_pose(T, "T", bound=MAX_MAGNITUDE)
         R7, P7 = flange(self.params, T)
         return scan(self.params, R7, P7, window=window, n_grid=n_grid)
 
@@ -217,7 +225,7 @@ class PandaIK:
         if self._c is not None and _plain(T, (4, 4)):  # C tests T as as_pose does
             per = self._c.scan(T, float(self.lower[6]), float(self.upper[6]), N_GRID, pose_tol=_POSE_TOL)
         if per is None:
-            per = self._branch_intervals(as_pose(T, "T"))
+            per = self._branch_intervals(as_pose(T, "T", bound=MAX_MAGNITUDE))
         if branch is None:
             return merge_intervals([iv for ivs in per for iv in ivs])
         return list(per[int(branch)])
@@ -225,14 +233,12 @@ class PandaIK:
     def solve_all(self, T, *, per_interval: int = 9) -> np.ndarray:
         """Feasible solutions spread over every interval of every branch: (m, 7).
 
-        ``per_interval`` evenly spaced q7 per interval and branch, both ends included.
-        Raises :class:`Unreachable` when the pose has no solution within the limits.
+        ``per_interval`` (1 … MAX_PER_INTERVAL = 10 000) evenly spaced q7 per interval and
+        branch, both ends included. Raises :class:`Unreachable` when the pose has no solution
+        within the limits.
         """
-        if isinstance(per_interval, bool) or not isinstance(per_interval, (int, np.integer)):
-            raise InvalidInput(f"per_interval must be an integer ≥ 1, got {per_interval!r}")
-        if per_interval < 1:
-            raise InvalidInput(f"per_interval must be an integer ≥ 1, got {per_interval!r}")
-        T = as_pose(T, "T")
+        count = check_count(per_interval, "per_interval", min=1, cap=MAX_PER_INTERVAL)
+        T = as_pose(T, "T", bound=MAX_MAGNITUDE)
         per = self._branch_intervals(T)
         if not any(per):
             raise Unreachable(self.why_unreachable(T))
@@ -240,7 +246,7 @@ class PandaIK:
         out = []
         for b, ivs in enumerate(per):
             for lo, hi in ivs:
-                t = np.linspace(lo, hi, int(per_interval)) if hi > lo else np.array([lo])
+                t = np.linspace(lo, hi, count) if hi > lo else np.array([lo])
                 q, M = self._evaluate(R7, P7, t)
                 out.append(q[M[:, b] >= 0, b])
         Q = self._split(np.clip(np.concatenate(out), self.lower, self.upper), None, T)
@@ -273,7 +279,7 @@ class PandaIK:
                 raise Unreachable(self.why_unreachable(T))
             if status == 3:  # no candidate passed the check: the NumPy search's, else SolverError
                 return self._checked_nearest(T, q_ref, None)
-        T = as_pose(T, "T")
+        T = as_pose(T, "T", bound=MAX_MAGNITUDE)
         q_ref = self.arm.check_q(q_ref, "q_ref")
         wts = None if weights is None else as_vector(weights, 7, "weights")
         if wts is not None and (np.any(wts < 0) or not np.any(wts > 0)):
@@ -514,7 +520,7 @@ class PandaIK:
 
     def why_unreachable(self, T) -> str:
         """Return a sentence saying why T has no solution: out of reach, or which joint limits."""
-        T = as_pose(T, "T")
+        T = as_pose(T, "T", bound=MAX_MAGNITUDE)
         p = self.params
         R7, P7 = flange(p, T)
         t = np.linspace(p.lower[6], p.upper[6], 2001)
@@ -546,9 +552,16 @@ class PandaIK:
 def _plain(x, shape: tuple[int, ...]) -> bool:
     """Return whether x is a C-contiguous float64 ndarray of this shape.
 
-    The compiled fast paths take such an x as is.
+    The compiled fast paths take such an x as is. A pose (4, 4) must also have its
+    translation within ±MAX_MAGNITUDE [m] (NaN: not plain), as ``as_pose(T, bound=...)``
+    requires: the C tests the rest.
     """
-    return type(x) is np.ndarray and x.shape == shape and x.dtype == np.float64 and x.flags.c_contiguous
+    if type(x) is not np.ndarray or x.shape != shape or x.dtype != np.float64 or not x.flags.c_contiguous:
+        return False
+    if shape != (4, 4):
+        return True
+    a, b, c = x[:3, 3].tolist()
+    return abs(a) <= MAX_MAGNITUDE and abs(b) <= MAX_MAGNITUDE and abs(c) <= MAX_MAGNITUDE
 
 
 def _unique(rows: np.ndarray) -> np.ndarray:

@@ -13,13 +13,16 @@ import math
 import numpy as np
 
 from planner._checks import (
+    MAX_DT,
     MAX_MAGNITUDE,
-    MAX_SAMPLES,
+    MAX_PER_INTERVAL,
+    MIN_DT,
     as_matrix,
     as_pose,
     as_vector,
     check_count,
     check_number,
+    check_positive,
 )
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.interval_sets import merge_intervals
@@ -260,10 +263,11 @@ class SrsIK:
     def solve_all(self, T, *, per_interval: int = 9) -> np.ndarray:
         """Feasible solutions spread over every interval of every branch: (m, 7).
 
-        ``per_interval`` evenly spaced ψ per interval and branch, both ends included.
-        Raises :class:`Unreachable` when the pose has no solution within the limits.
+        ``per_interval`` (1 … MAX_PER_INTERVAL = 10 000) evenly spaced ψ per interval and
+        branch, both ends included. Raises :class:`Unreachable` when the pose has no solution
+        within the limits.
         """
-        count = check_count(per_interval, "per_interval", min=1, cap=MAX_SAMPLES)
+        count = check_count(per_interval, "per_interval", min=1, cap=MAX_PER_INTERVAL)
         T = self._pose(T)
         per = self.branch_intervals(T)
         out, exact = [], []
@@ -464,15 +468,15 @@ class SrsIK:
         linear in position, geodesic in rotation); a sub-step of 2⁻¹² of the sample step
         that still moves by more than r is a jump, recorded in ``info["jumps"]``
         (index, joint step [rad]). ``extras["psi"]`` and ``extras["branch"]`` (N, 1) give
-        every sample's arm angle and branch. Raises :class:`Unreachable` (with ``index``).
+        every sample's arm angle and branch; sample i is at t = i·dt, dt [s] within
+        [MIN_DT, MAX_DT] = [1e-6, 10]. Raises :class:`Unreachable` (with ``index``).
         """
         from planner.ik.tracking import _exp_rotation, _log_rotation, _own_step
 
         Ts = as_matrix(Ts, (-1, 4, 4), "Ts", bound=MAX_MAGNITUDE)
         if Ts.shape[0] < 1:
             raise InvalidInput("Ts must hold at least one pose, shape (N, 4, 4) with N ≥ 1")
-        if isinstance(dt, bool) or not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-            raise InvalidInput(f"dt must be a positive time step in seconds, got {dt!r}")
+        dt = check_positive(dt, "dt [s]", min=MIN_DT, max=MAX_DT)
         bad = _not_rigid(Ts)
         if bad.any():
             raise InvalidInput(f"Ts[{int(np.flatnonzero(bad)[0])}] is not a rigid transform")
