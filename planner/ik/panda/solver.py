@@ -560,8 +560,12 @@ def _plain(x, shape: tuple[int, ...]) -> bool:
         return False
     if shape != (4, 4):
         return True
-    a, b, c = x[:3, 3].tolist()
-    return abs(a) <= MAX_MAGNITUDE and abs(b) <= MAX_MAGNITUDE and abs(c) <= MAX_MAGNITUDE
+    # x.item(k): the flat entry k as a Python float (no view, no list): x[0, 3], x[1, 3], x[2, 3]
+    return (
+        abs(x.item(3)) <= MAX_MAGNITUDE
+        and abs(x.item(7)) <= MAX_MAGNITUDE
+        and abs(x.item(11)) <= MAX_MAGNITUDE
+    )
 
 
 def _unique(rows: np.ndarray) -> np.ndarray:

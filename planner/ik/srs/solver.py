@@ -652,8 +652,12 @@ def _plain_pose(T) -> bool:
     """Whether T is a float64 ndarray (4, 4) with its translation within ±MAX_MAGNITUDE [m] (NaN: no)."""
     if type(T) is not np.ndarray or T.shape != (4, 4) or T.dtype != np.float64:
         return False
-    x, y, z = T[:3, 3].tolist()
-    return abs(x) <= MAX_MAGNITUDE and abs(y) <= MAX_MAGNITUDE and abs(z) <= MAX_MAGNITUDE
+    # T.item(k): the flat entry k as a Python float (no view, no list): T[0, 3], T[1, 3], T[2, 3]
+    return (
+        abs(T.item(3)) <= MAX_MAGNITUDE
+        and abs(T.item(7)) <= MAX_MAGNITUDE
+        and abs(T.item(11)) <= MAX_MAGNITUDE
+    )
 
 
 def _not_rigid(Ts: np.ndarray) -> np.ndarray:
