@@ -5,6 +5,8 @@
     planner compare [PROBLEM ...] [--out DIR] [--json] [--check]
     planner sweep PROBLEM [--samples N] [--seed S] [--param KEY=V1,V2,...]
                   [--workers K | --scheduler ADDRESS] [--out DIR] [--plots] [--check]
+    planner export TRAJ OUT [--rate HZ] [--tol RAD] [--joint-names A,B,...]
+    planner view TRAJ --robot URDF --tip LINK [--scene SCENE] --html OUT
     planner demo
     planner --version
 
@@ -341,6 +343,26 @@ def _demo(args, term) -> tuple[int, str]:
     return 0, "\n".join(lines)
 
 
+def _load_trajectory(path: str):
+    """Read TRAJ (a saved Trajectory, .npz or .csv): InvalidInput (exit 2) when it is not one."""
+    from planner.trajectory import Trajectory
+
+    return Trajectory.load(path)
+
+
+def _export(args, term) -> tuple[int, str]:
+    from planner import export
+
+    traj = _load_trajectory(args.traj)
+    names = None if args.joint_names is None else args.joint_names.split(",")
+    chosen = export.write(traj, args.out, joint_names=names, rate=args.rate, tol=args.tol)
+    how = f"at {chosen.rate:g} Hz" if chosen.rate is not None else f"(the fewest within {chosen.tol:g} rad)"
+    return 0, (
+        f"wrote {args.out}: {len(chosen)} points {how} over {traj.duration:.6g} s; the controller's "
+        f"quintic between them stays within {chosen.max_deviation:.3g} rad of the trajectory (proven)"
+    )
+
+
 class _Unmet(Exception):
     """``compare --check``: expectations not met (exit 1, after printing the report)."""
 
@@ -378,6 +400,17 @@ def _int_at_least(minimum: int):
 
 
 _positive_int, _nonnegative_int = _int_at_least(1), _int_at_least(0)
+
+
+def _positive_float(text: str) -> float:
+    """Parse a finite number > 0 (an argparse type), else raise a usage error."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
 
 
 _DESCRIPTION = """\
@@ -478,6 +511,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plots", action="store_true", help="write workspace maps and distributions")
     p.add_argument("--check", action="store_true", help="exit 1 when a [sweep.expect] quantile is not met")
     p.set_defaults(func=_sweep)
+
+    p = sub.add_parser(
+        "export", help="write a saved trajectory for a robot: ROS 2 JointTrajectory (.yaml, .json) or .csv"
+    )
+    p.add_argument("traj", metavar="TRAJ", help="a saved trajectory (.npz or .csv)")
+    p.add_argument("out", metavar="OUT", help="the file to write: .yaml, .json or .csv")
+    p.add_argument(
+        "--rate",
+        type=_positive_float,
+        metavar="HZ",
+        help="uniform points at this rate (default: the fewest points for .yaml/.json, 1000 Hz for .csv)",
+    )
+    p.add_argument(
+        "--tol",
+        type=_positive_float,
+        default=1e-6,
+        metavar="RAD",
+        help="bound of the fewest points (default 1e-6)",
+    )
+    p.add_argument("--joint-names", metavar="A,B,...", help="joint names (default: the trajectory's)")
+    p.set_defaults(func=_export)
 
     p = sub.add_parser("demo", help="print the ARMAR and HOAP-2 arms with an FK/Jacobian example")
     p.set_defaults(func=_demo)

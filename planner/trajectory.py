@@ -21,6 +21,7 @@ from planner._checks import (
     MAX_ELEMENTS,
     MAX_MAGNITUDE,
     MAX_SAMPLES,
+    as_label,
     as_matrix,
     as_name,
     as_path,
@@ -62,6 +63,10 @@ class Trajectory:
         afterwards does not change it.
     extras : dict of str → ndarray (N, k)
         Further per-sample series, e.g. the JLA weight ratios of eq. 12.
+    joint_names : tuple of str or None
+        The joints' names, in the order of q's columns: given, or the ``arm``'s
+        (:attr:`~planner.robots.Arm.joint_names`) when an arm is given; None when neither
+        is (saved and loaded with the trajectory; :mod:`planner.export` writes them).
     cubic : planner.polynomial.KnotStates or None
         The knot states of the exact piecewise cubic the samples were taken from (an
         optimizer's result, a :class:`planner.trajopt.transcription.Solution`; after
@@ -77,7 +82,20 @@ class Trajectory:
     otherwise), so that the metrics of any trajectory are finite sums of finite terms.
     """
 
-    def __init__(self, t, q, *, qd=None, qdd=None, x=None, arm=None, info=None, extras=None, cubic=None):
+    def __init__(
+        self,
+        t,
+        q,
+        *,
+        qd=None,
+        qdd=None,
+        x=None,
+        arm=None,
+        info=None,
+        extras=None,
+        cubic=None,
+        joint_names=None,
+    ):
         self.t = as_times(t, "t")
         N = self.t.shape[0]
         self.q = as_matrix(q, (N, -1), "q", bound=MAX_MAGNITUDE)
@@ -97,6 +115,9 @@ class Trajectory:
         self.result = result_from_info(self.info)
         self.extras = _as_extras(extras, N)
         self.cubic = None if cubic is None else self._checked_cubic(cubic)
+        if joint_names is None and arm is not None:
+            joint_names = arm.joint_names
+        self.joint_names = None if joint_names is None else _as_joint_names(joint_names, n)
         self._polynomial: PiecewisePolynomial | None = None
 
     def _checked_cubic(self, cubic):
@@ -284,12 +305,16 @@ class Trajectory:
         arrays.update({f"extra_{k}": v for k, v in self.extras.items()})
         if self.cubic is not None:
             arrays.update({f"cubic_{k}": v for k, v in _cubic_arrays(self.cubic).items()})
+        if self.joint_names is not None:
+            arrays["joint_names"] = np.array(self.joint_names, dtype=str)
         with atomic_path(path, suffix=".npz") as tmp:
             np.savez(tmp, info=np.array(info), **arrays)
 
     def _save_csv(self, path: str, info: str) -> None:
         names, columns = self._columns()
         header = "# info: " + info + "\n"
+        if self.joint_names is not None:
+            header += "# joints: " + json.dumps(list(self.joint_names)) + "\n"
         if self.cubic is not None:
             cubic = {k: v.tolist() for k, v in _cubic_arrays(self.cubic).items()}
             header += "# cubic: " + json.dumps(cubic) + "\n"
@@ -352,6 +377,11 @@ class Trajectory:
         info = arrays["info"]
         if info.dtype.kind != "U" or info.ndim != 0:
             raise InvalidInput(f"'info' must be a JSON text, got an array of {info.dtype} {info.shape}")
+        names = arrays.get("joint_names")
+        if names is not None and (names.dtype.kind != "U" or names.ndim != 1):
+            raise InvalidInput(
+                f"'joint_names' must be a list of texts, got an array of {names.dtype} {names.shape}"
+            )
         return cls(
             arrays["t"],
             arrays["q"],
@@ -361,15 +391,18 @@ class Trajectory:
             info=json.loads(str(info)),
             extras=extras,
             cubic=_cubic_from(cubic),
+            joint_names=None if names is None else names.tolist(),
         )
 
     @classmethod
     def _load_csv(cls, path: str) -> Trajectory:
         with open(path, encoding="utf-8") as f:
             info_line, line = f.readline(), f.readline()
-            cubic, skip = {}, 2
+            cubic, names_json, skip = {}, None, 2
+            if line.startswith("# joints: "):
+                names_json, line, skip = json.loads(line[len("# joints: ") :]), f.readline(), skip + 1
             if line.startswith("# cubic: "):
-                cubic, line, skip = json.loads(line[len("# cubic: ") :]), f.readline(), 3
+                cubic, line, skip = json.loads(line[len("# cubic: ") :]), f.readline(), skip + 1
             names = line.strip().split(",")
         if not info_line.startswith("# info: "):
             raise InvalidInput(f"{path} is not a planner trajectory CSV (no '# info:' line)")
@@ -401,6 +434,7 @@ class Trajectory:
             info=info,
             extras=extras,
             cubic=_cubic_from(cubic),
+            joint_names=names_json,
         )
 
 
@@ -525,6 +559,18 @@ def _cubic_from(arrays: dict) -> KnotStates | None:
     duration = as_matrix(arrays["duration"], (), "cubic duration")
     parts = {k: as_matrix(arrays[k], (-1, -1), f"cubic {k}", bound=MAX_DERIVATIVE) for k in _CUBIC_KEYS[:4]}
     return KnotStates(**parts, duration=float(duration))
+
+
+def _as_joint_names(names, n: int) -> tuple[str, ...]:
+    """Return ``names`` as a tuple of n distinct labels, else InvalidInput."""
+    if isinstance(names, str) or not isinstance(names, (list, tuple)):
+        raise InvalidInput(f"joint_names: expected a list of {n} names, got a {type(names).__name__}")
+    if len(names) != n:
+        raise InvalidInput(f"joint_names: expected {n} names (the columns of q), got {len(names)}")
+    out = tuple(as_label(name, f"joint_names[{i}]") for i, name in enumerate(names))
+    if len(set(out)) != n:
+        raise InvalidInput(f"joint_names: expected distinct names, got {list(out)}")
+    return out
 
 
 def _as_info(info) -> dict:

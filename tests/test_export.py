@@ -1,0 +1,343 @@
+"""planner.export: ROS 2 JointTrajectory points, their proven quintic deviation, the files.
+
+Independent truths: the quintic a joint_trajectory_controller draws is written here in its
+Hermite basis form (the six basis polynomials of the two end states on s = σ / T), not by the
+exporter's monomial coefficients; ``traj.at(t)`` at 1 kHz is the motion; the files are read
+back with PyYAML, ``json`` and ``csv``; a single cubic must be reproduced by one segment; dense
+sampling bounds the proven deviation from below.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import planner as pl
+from planner import export
+from planner.polynomial import KnotStates, PiecewisePolynomial
+
+DATA = Path(__file__).parent / "data" / "mbm" / "panda"
+NS = 1_000_000_000
+
+
+def _hermite(T: float, s: np.ndarray, a, b) -> np.ndarray:
+    """The quintic Hermite of end states a = (q, q̇, q̈) at s = 0 and b at s = 1, s = σ / T: (M, n)."""
+    s = s[:, None]
+    h = [
+        1 - 10 * s**3 + 15 * s**4 - 6 * s**5,
+        (s - 6 * s**3 + 8 * s**4 - 3 * s**5) * T,
+        (s**2 - 3 * s**3 + 3 * s**4 - s**5) * T**2 / 2,
+        10 * s**3 - 15 * s**4 + 6 * s**5,
+        (-4 * s**3 + 7 * s**4 - 3 * s**5) * T,
+        (s**3 - 2 * s**4 + s**5) * T**2 / 2,
+    ]
+    return h[0] * a[0] + h[1] * a[1] + h[2] * a[2] + h[3] * b[0] + h[4] * b[1] + h[5] * b[2]
+
+
+def _message_times(message: dict) -> np.ndarray:
+    """Return the integer nanoseconds of each point's time_from_start."""
+    return np.array(
+        [p["time_from_start"]["sec"] * NS + p["time_from_start"]["nanosec"] for p in message["points"]]
+    )
+
+
+def _resampled_error(message: dict, traj: pl.Trajectory, rate: float = 1000.0) -> float:
+    """Return the max over a 1 kHz grid (and every point time) of |controller's quintic − traj.at(t)|."""
+    ns = _message_times(message)
+    state = [
+        np.array([p[key] for p in message["points"]]) for key in ("positions", "velocities", "accelerations")
+    ]
+    grid = np.union1d(np.arange(0, ns[-1] + 1, NS / rate), ns.astype(float))
+    worst = 0.0
+    for k in range(len(ns) - 1):
+        T = (ns[k + 1] - ns[k]) / NS
+        sel = grid[(grid >= ns[k]) & (grid <= ns[k + 1])]
+        s = (sel - ns[k]) / (ns[k + 1] - ns[k])
+        H = _hermite(T, s, [x[k] for x in state], [x[k + 1] for x in state])
+        t = np.minimum(traj.t[0] + sel / NS, traj.t[-1])
+        worst = max(worst, float(np.max(np.abs(H - traj.at(t)[0]))))
+    return worst
+
+
+@pytest.fixture(scope="module")
+def armar_min_jerk():
+    arm = pl.robots.armar7()
+    q0 = 0.5 * (arm.lower + arm.upper)
+    target = arm.position(q0) + np.array([0.12, 0.06, -0.05])
+    return pl.trajopt.min_jerk(arm, q0, target=target, duration=1.2, cost="hand")
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return pl.robots.from_urdf(DATA / "panda.urdf", tip="panda_hand")
+
+
+@pytest.fixture(scope="module")
+def panda_retimed(panda):
+    rng = np.random.default_rng(7)
+    path = panda.lower + (panda.upper - panda.lower) * rng.uniform(0.3, 0.7, (4, panda.n))
+    return pl.timing.retime(path, v_max="arm", a_max=4.0, arm=panda, dt=0.01)
+
+
+# -- the quintic ---------------------------------------------------------------------------
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(1e-4, 50.0))
+def test_quintic_taylor_is_the_hermite_of_the_end_states(seed, T):
+    rng = np.random.default_rng(seed)
+    start, end = rng.normal(size=(3, 1, 3)) * [[[1]], [[3]], [[10]]], rng.normal(size=(3, 1, 3))
+    a = export.quintic_taylor(np.array([T]), start, end)[:, 0]  # (6, n)
+    mono = a / np.array([1, 1, 2, 6, 24, 120])[:, None]
+    for nu in range(3):
+        for j in range(3):
+            c = np.polyder(mono[::-1, j], nu) if nu else mono[::-1, j]
+            terms = np.abs(c) * T ** np.arange(len(c))[::-1]  # the sizes the rounding is relative to
+            assert np.polyval(c, 0.0) == pytest.approx(start[nu, 0, j], abs=1e-12)
+            assert np.polyval(c, T) == pytest.approx(end[nu, 0, j], abs=1e-13 * (1 + terms.sum()))
+    s = np.linspace(0, 1, 9)
+    value = np.array([np.polyval(mono[::-1, j], s * T) for j in range(3)]).T
+    np.testing.assert_allclose(
+        value, _hermite(T, s, start[:, 0], end[:, 0]), atol=1e-9 * (1 + np.abs(start).max())
+    )
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 6), st.integers(1, 5))
+def test_deviation_bounds_dense_sampling_and_is_attained(seed, pieces, segments):
+    rng = np.random.default_rng(seed)
+    breaks = np.concatenate([[0.0], rng.uniform(0.2, 1.0, pieces)]).cumsum()
+    p = PiecewisePolynomial(breaks, rng.normal(size=(4, pieces, 2)))
+    starts = np.sort(np.concatenate([[0.0, breaks[-1]], rng.uniform(0, breaks[-1], segments - 1)]))
+    starts = starts[np.concatenate([[True], np.diff(starts) > 1e-3])]
+    starts[-1] = breaks[-1]
+    states = np.stack([p(starts, nu) for nu in range(3)])
+    bound = export.deviation(p, starts, np.diff(starts), states)
+    for k in range(len(starts) - 1):
+        t = np.linspace(starts[k], starts[k + 1], 20_001)
+        T = starts[k + 1] - starts[k]
+        H = _hermite(T, (t - starts[k]) / T, states[:, k], states[:, k + 1])
+        e = np.abs(H - p(t))
+        sampled = np.max(e, axis=0)
+        step = np.max(np.abs(np.diff(e, axis=0)), axis=0)  # what the grid may miss, near a jump of p
+        assert np.all(bound[k] >= sampled - 1e-12)
+        assert np.all(bound[k] <= sampled + 2 * step + 1e-12)
+
+
+def _single_cubic(T: float = 0.8) -> pl.Trajectory:
+    """One cubic piece, kept exact (its knot states), sampled at 101 times."""
+    q0, v0, a0, u = np.array([0.3, -0.2]), np.array([0.5, 0.1]), np.array([-1.0, 2.0]), np.array([4.0, -3.0])
+    q1 = q0 + v0 * T + a0 * T**2 / 2 + u * T**3 / 6
+    v1, a1 = v0 + a0 * T + u * T**2 / 2, a0 + u * T
+    cubic = KnotStates(np.stack([q0, q1]), np.stack([v0, v1]), np.stack([a0, a1]), u[None], T)
+    t = np.linspace(0.0, T, 101)
+    q, qd, qdd, _ = cubic.sample(t)
+    return pl.Trajectory(t, q, qd=qd, qdd=qdd, cubic=cubic)
+
+
+def test_a_single_cubic_takes_one_segment():
+    traj = _single_cubic()
+    chosen = export.points(traj)
+    assert chosen.ns.tolist() == [0, 800_000_000]
+    assert chosen.max_deviation < 1e-13
+
+
+# -- the must-show: 1 kHz quintic resampling ≤ 1e-6 rad ------------------------------------
+
+
+def test_min_jerk_points_reproduce_the_trajectory_at_1khz(armar_min_jerk):
+    traj = armar_min_jerk
+    message = export.joint_trajectory(traj)
+    assert message["joint_names"] == list(pl.robots.armar7().joint_names)
+    assert 2 < len(message["points"]) < len(traj)  # fewer than the optimizer's knots
+    assert _resampled_error(message, traj) <= 1e-6
+    chosen = export.points(traj)
+    assert chosen.max_deviation <= 1e-6
+    assert _resampled_error(message, traj) <= chosen.max_deviation * (1 + 1e-9)  # the bound holds
+
+
+def test_retimed_points_reproduce_the_trajectory_at_1khz(panda_retimed):
+    traj = panda_retimed
+    message = export.joint_trajectory(traj)
+    assert message["joint_names"] == [f"panda_joint{i}" for i in range(1, 8)]
+    assert len(message["points"]) < len(traj)
+    assert _resampled_error(message, traj) <= 1e-6
+
+
+def test_uniform_points_report_their_deviation(panda_retimed):
+    traj = panda_retimed
+    chosen = export.points(traj, rate=100)
+    message = export.joint_trajectory(traj, rate=100)
+    err = _resampled_error(message, traj, rate=20_000.0)
+    assert err <= chosen.max_deviation * (1 + 1e-9) + 1e-15
+    assert chosen.max_deviation <= err * 1.01 + 1e-12  # attained: 200 samples a segment find it within 1 %
+    assert np.all(np.diff(chosen.ns)[:-1] == NS // 100)
+
+
+def test_plan_points_reproduce_the_trajectory_at_1khz(panda):
+    plan = getattr(pl, "plan", None)
+    if plan is None:
+        pytest.skip("planner.plan is not available yet (issue 20): nothing to export")
+    scene = pl.collision.Scene.from_moveit(DATA / "problems" / "bookshelf_small_panda" / "scene0001.yaml")
+    request = yaml.safe_load((DATA / "problems" / "bookshelf_small_panda" / "request0001.yaml").read_text())
+    start = np.array(request["start_state"]["joint_state"]["position"][:7])
+    goal = np.array([c["position"] for c in request["goal_constraints"][0]["joint_constraints"]])
+    traj = plan(panda, scene, start, goal)
+    assert _resampled_error(export.joint_trajectory(traj), traj) <= 1e-6
+
+
+# -- times -----------------------------------------------------------------------------------
+
+
+def test_times_are_integer_nanoseconds_normalized_and_consistent():
+    t = 5.0 + np.linspace(0.0, 1.0000000004, 30)  # starts at 5 s; the duration is off the ns grid
+    q = np.column_stack([np.sin(3 * t), np.cos(2 * t)])
+    traj = pl.Trajectory(t, q)
+    for rate in (3.0, 7.0, None):
+        message = export.joint_trajectory(traj, rate=rate)
+        for point in message["points"]:
+            stamp = point["time_from_start"]
+            assert type(stamp["sec"]) is int and type(stamp["nanosec"]) is int
+            assert 0 <= stamp["nanosec"] < NS and stamp["sec"] >= 0
+        ns = _message_times(message)
+        assert ns[0] == 0 and ns[-1] == 1_000_000_000 and np.all(np.diff(ns) > 0)
+        if rate is not None:
+            assert ns[:-1].tolist() == [round(k * NS / rate) for k in range(len(ns) - 1)]
+        np.testing.assert_array_equal(message["points"][0]["positions"], traj.at(5.0)[0])
+        np.testing.assert_array_equal(message["points"][-1]["positions"], traj.q[-1])
+
+
+def test_a_trajectory_at_rest_at_one_time_is_one_point():
+    traj = pl.Trajectory([2.0], [[0.1, 0.2, 0.3]])
+    for rate in (None, 1000.0):
+        message = export.joint_trajectory(traj, rate=rate)
+        assert len(message["points"]) == 1
+        assert message["points"][0]["time_from_start"] == {"sec": 0, "nanosec": 0}
+        assert message["points"][0]["positions"] == [0.1, 0.2, 0.3]
+
+
+# -- files -----------------------------------------------------------------------------------
+
+
+def test_yaml_and_json_read_back_to_the_same_numbers(tmp_path, armar_min_jerk):
+    traj = armar_min_jerk
+    message = export.joint_trajectory(traj)
+    for name in ("motion.yaml", "motion.json"):
+        chosen = export.write(traj, tmp_path / name)
+        text = (tmp_path / name).read_text(encoding="utf-8")
+        back = yaml.safe_load(text) if name.endswith(".yaml") else json.loads(text)
+        assert back == message  # every float equal, ints ints, names in order
+        assert len(chosen) == len(message["points"])
+
+
+def test_yaml_numbers_with_exponents_stay_floats(tmp_path):
+    t = np.linspace(0.0, 1.0, 11)
+    q = 1e-5 * np.column_stack([t**2, t**3]) + np.array([1e-300, 2e5])
+    traj = pl.Trajectory(t, q, joint_names=["a", "b"])
+    export.write(traj, tmp_path / "m.yaml", rate=10)
+    back = yaml.safe_load((tmp_path / "m.yaml").read_text())
+    assert back == export.joint_trajectory(traj, rate=10)
+    assert all(isinstance(v, float) for p in back["points"] for v in p["positions"] + p["accelerations"])
+
+
+def test_csv_reads_back_to_the_same_numbers_at_1khz(tmp_path, panda_retimed):
+    traj = panda_retimed
+    chosen = export.write(traj, tmp_path / "motion.csv")
+    assert chosen.rate == 1000.0
+    with open(tmp_path / "motion.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    names = list(traj.joint_names)
+    assert rows[0] == ["t"] + [
+        f"{j}.{kind}" for kind in ("position", "velocity", "acceleration") for j in names
+    ]
+    data = np.array(rows[1:], dtype=float)
+    reference = export.points(traj, rate=1000)
+    np.testing.assert_array_equal(data[:, 0], reference.ns / NS)
+    np.testing.assert_array_equal(data[:, 1:], np.hstack([reference.q, reference.qd, reference.qdd]))
+    np.testing.assert_array_equal(np.diff(reference.ns)[:-1], 1_000_000)
+    q, qd, qdd = traj.at(reference.t)
+    np.testing.assert_array_equal(data[:, 1:], np.hstack([q, qd, qdd]))
+
+
+def test_joint_names_come_from_the_arm_and_survive_save_and_load(tmp_path, panda_retimed):
+    traj = panda_retimed
+    for ext in (".npz", ".csv"):
+        traj.save(tmp_path / f"t{ext}")
+        assert pl.Trajectory.load(tmp_path / f"t{ext}").joint_names == traj.joint_names
+    unnamed = pl.Trajectory(traj.t, traj.q)
+    assert unnamed.joint_names is None
+    assert export.joint_trajectory(unnamed, rate=10)["joint_names"] == [f"joint_{i}" for i in range(1, 8)]
+    given = [f"j{i}" for i in range(7)]
+    assert export.joint_trajectory(unnamed, joint_names=given, rate=10)["joint_names"] == given
+
+
+def test_bad_arguments_are_refused(tmp_path, panda_retimed):
+    traj = panda_retimed
+    with pytest.raises(pl.InvalidInput, match="expected 7 names"):
+        export.joint_trajectory(traj, joint_names=["a", "b"])
+    with pytest.raises(pl.InvalidInput, match="distinct"):
+        export.joint_trajectory(traj, joint_names=["a"] * 7)
+    with pytest.raises(pl.InvalidInput, match="rate"):
+        export.joint_trajectory(traj, rate=-1.0)
+    with pytest.raises(pl.InvalidInput, match="rate"):
+        export.joint_trajectory(traj, rate=float("nan"))
+    with pytest.raises(pl.InvalidInput, match="cap"):
+        export.joint_trajectory(traj, rate=1e6)  # 2.6 million points
+    with pytest.raises(pl.InvalidInput, match="tol"):
+        export.joint_trajectory(traj, tol=1e-15)
+    with pytest.raises(pl.InvalidInput, match="Trajectory"):
+        export.joint_trajectory(traj.q)
+    with pytest.raises(pl.InvalidInput, match="unknown export file type"):
+        export.write(traj, tmp_path / "m.txt")
+    with pytest.raises(pl.InvalidInput, match="joint_names"):
+        pl.Trajectory(traj.t, traj.q, joint_names=["a"] * 3)
+
+
+def test_a_failed_write_leaves_the_target_as_it_was(tmp_path, monkeypatch, armar_min_jerk):
+    target = tmp_path / "motion.yaml"
+    target.write_text("previous\n")
+
+    def refuse(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", refuse)
+    with pytest.raises(pl.InvalidInput, match="No space left"):
+        export.write(armar_min_jerk, target)
+    assert target.read_text() == "previous\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["motion.yaml"]  # no temporary file left
+
+
+# -- the command -----------------------------------------------------------------------------
+
+
+def test_cli_export_writes_the_file_and_reports_the_bound(tmp_path, capsys, armar_min_jerk):
+    from planner.cli import main
+
+    armar_min_jerk.save(tmp_path / "t.npz")
+    assert main(["export", str(tmp_path / "t.npz"), str(tmp_path / "m.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "points" in out and "proven" in out
+    assert yaml.safe_load((tmp_path / "m.yaml").read_text()) == export.joint_trajectory(armar_min_jerk)
+    assert main(["export", str(tmp_path / "t.npz"), str(tmp_path / "m.csv"), "--rate", "500"]) == 0
+    rows = (tmp_path / "m.csv").read_text().splitlines()
+    assert rows[2].startswith("0.002000000,")
+
+
+def test_cli_export_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    from planner.cli import main
+
+    assert main(["export", str(tmp_path / "missing.npz"), str(tmp_path / "m.yaml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not found" in err[0]
+    (tmp_path / "bad.csv").write_text("not a trajectory\n")
+    assert main(["export", str(tmp_path / "bad.csv"), str(tmp_path / "m.yaml")]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert not (tmp_path / "m.yaml").exists()
