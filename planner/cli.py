@@ -6,7 +6,7 @@
     planner sweep PROBLEM [--samples N] [--seed S] [--param KEY=V1,V2,...]
                   [--workers K | --scheduler ADDRESS] [--out DIR] [--plots] [--check]
     planner export TRAJ OUT [--rate HZ] [--tol RAD] [--joint-names A,B,...]
-    planner view TRAJ --robot URDF --tip LINK [--scene SCENE] --html OUT
+    planner view TRAJ --robot URDF --tip LINK [--scene SCENE] --html OUT [--fps F] [--no-visual]
     planner demo
     planner --version
 
@@ -384,6 +384,23 @@ def _export(args, term) -> tuple[int, str]:
     )
 
 
+def _view(args, term) -> tuple[int, str]:
+    from planner import view
+    from planner.collision import Scene
+    from planner.robots import from_urdf
+
+    traj = _load_trajectory(args.traj)
+    arm = from_urdf(args.robot, tip=args.tip)
+    scene = None if args.scene is None else Scene.from_moveit(args.scene)
+    page = view.write_html(traj, arm, args.html, scene=scene, visual=args.visual, fps=args.fps)
+    shown = (
+        "no certificate" if page.min_clearance is None else f"min clearance {1e3 * page.min_clearance:.2f} mm"
+    )
+    return 0, (
+        f"wrote {args.html}: {page.size / 1e6:.2f} MB, {page.frames} frames, {page.geometry} meshes, {shown}"
+    )
+
+
 class _Unmet(Exception):
     """``compare --check``: expectations not met (exit 1, after printing the report)."""
 
@@ -563,6 +580,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--joint-names", metavar="A,B,...", help="joint names (default: the trajectory's)")
     p.set_defaults(func=_export)
+
+    p = sub.add_parser("view", help="write a self-contained 3-D view of a saved trajectory (one HTML file)")
+    p.add_argument("traj", metavar="TRAJ", help="a saved trajectory (.npz or .csv)")
+    p.add_argument("--robot", required=True, metavar="URDF", help="the arm's URDF")
+    p.add_argument("--tip", required=True, metavar="LINK", help="the hand frame of the URDF")
+    p.add_argument("--scene", metavar="SCENE", help="a MoveIt PlanningScene YAML to draw")
+    p.add_argument("--html", required=True, metavar="OUT", help="the page to write (.html)")
+    p.add_argument(
+        "--fps", type=_positive_float, default=60.0, help="frames per second of motion (default 60)"
+    )
+    p.add_argument(
+        "--visual",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="draw the URDF's visual meshes where readable (default), else the collision ones",
+    )
+    p.set_defaults(func=_view)
 
     p = sub.add_parser("demo", help="print the ARMAR and HOAP-2 arms with an FK/Jacobian example")
     p.set_defaults(func=_demo)
