@@ -119,6 +119,14 @@ def _arrays_of(drawables: list[Drawable], arrays: list[np.ndarray]) -> tuple[lis
     return items, meshes
 
 
+def _hand_path(traj: Trajectory, arm: Arm, frames: int) -> np.ndarray:
+    """Return the tip positions (P, 3) [m] at P = clip(frames, 400, MAX_FRAMES) uniform times."""
+    if traj.duration == 0.0:
+        return arm.fk_batch(traj.q[:1])[:, :3, 3]
+    times = np.linspace(float(traj.t[0]), float(traj.t[-1]), int(np.clip(frames, 400, MAX_FRAMES)))
+    return arm.fk_batch(traj.at(times)[0])[:, :3, 3]
+
+
 def build(
     traj: Trajectory,
     arm: Arm,
@@ -146,7 +154,7 @@ def build(
     arrays: list[np.ndarray] = [
         motion.times.astype(np.float32),
         motion.poses[:, 1:, :3, :].astype(np.float32),  # (F, n, 3, 4): T_1 … T_n
-        motion.hand.astype(np.float32),
+        _hand_path(traj, arm, F).astype(np.float32),
     ]
     items, meshes = _arrays_of(robot + world, arrays)
     details = f"{arm.n} joints · {traj.duration:.3f} s · {F} frames · {source} meshes" + (

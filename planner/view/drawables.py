@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.collision.geometry import origin_pose, read_mesh, read_xml, resolve_mesh_path
+from planner.collision.geometry import load_geometry, origin_pose, read_mesh, read_xml, resolve_mesh_path
 from planner.collision.scene import Scene
 from planner.collision.shapes import Shape
 from planner.errors import InvalidInput
@@ -168,9 +168,10 @@ def arm_drawables(arm: Arm, *, urdf=None, visual: bool = True) -> tuple[list[Dra
     Parameters
     ----------
     arm : Arm
-        The arm; its collision geometry (:attr:`~planner.robots.Arm.geometry`) is the fallback.
+        The arm; its collision geometry is the fallback: read from ``urdf`` when given (its
+        exact shapes, without fitting a proxy), else :attr:`~planner.robots.Arm.geometry`.
     urdf : str or os.PathLike, optional
-        The URDF to read visuals from; default the file the arm's geometry was read from.
+        The arm's URDF, to read visuals from; default the file the arm's geometry was read from.
     visual : bool
         Draw the URDF's visual geometry where readable (default); False: the collision shapes.
 
@@ -179,9 +180,15 @@ def arm_drawables(arm: Arm, *, urdf=None, visual: bool = True) -> tuple[list[Dra
     (drawables, source)
         ``source`` is ``"visual"``, ``"collision"`` or ``"visual+collision"`` (some links each).
     """
-    geometry = arm.geometry
-    if urdf is None and geometry is not None and os.path.isfile(geometry.source):
-        urdf = geometry.source
+    if urdf is None:
+        geometry = arm.geometry
+        if geometry is not None and os.path.isfile(geometry.source):
+            urdf = geometry.source
+    else:  # the exact shapes only: no sphere proxy to fit for a picture
+        try:
+            geometry = load_geometry(arm.model, urdf, proxy=False)
+        except InvalidInput:
+            geometry = None
     visuals = _visuals(os.fspath(urdf)) if visual and urdf is not None else {}
     triangles = sum(s.faces.shape[0] for shapes in visuals.values() for s, _ in shapes if s.faces is not None)
     if triangles > MAX_VISUAL_TRIANGLES:

@@ -5,8 +5,7 @@ At F frame times t_f spread uniformly over [t_0, t_{N−1}] (``fps`` a second, a
 
     T_j(q) = Π_{i ≤ j} M_i · Rot(u_i, q_i),   q = traj.at(t_f),
 
-from the arm's Pinocchio model (``data.oMi``; frame 0, the base, is the identity), and the hand
-(tip frame) position p(t_f) = (T_n(q) · M_tip) e_4 for the drawn path. A body of
+from the arm's Pinocchio model (``data.oMi``; frame 0, the base, is the identity). A body of
 :class:`~planner.collision.bodies.ArmGeometry` on joint j is drawn at T_j times its own pose.
 """
 
@@ -39,13 +38,10 @@ class MotionFrames:
         Frame times [s], t_0 … t_{N−1}.
     poses : ndarray (F, n + 1, 4, 4)
         T_j at each time [m], j = 0 (the base, identity) … n.
-    hand : ndarray (F, 3)
-        The tip position [m] at each time.
     """
 
     times: np.ndarray
     poses: np.ndarray
-    hand: np.ndarray
 
 
 def frame_times(traj: Trajectory, fps: float, max_frames: int = MAX_FRAMES) -> np.ndarray:
@@ -66,7 +62,7 @@ def frame_times(traj: Trajectory, fps: float, max_frames: int = MAX_FRAMES) -> n
 def motion_frames(
     traj: Trajectory, arm: Arm, *, fps: float = 60.0, max_frames: int = MAX_FRAMES
 ) -> MotionFrames:
-    """Return the joint frame poses and the hand positions of ``arm`` along ``traj``.
+    """Return the joint frame poses of ``arm`` along ``traj``.
 
     Parameters
     ----------
@@ -97,5 +93,4 @@ def motion_frames(
         pin.forwardKinematics(model, data, q)
         for j in range(arm.n + 1):
             poses[f, j] = data.oMi[j].homogeneous
-    hand = (poses[:, arm.n] @ arm.tip_placement)[:, :3, 3]
-    return MotionFrames(times, poses, hand)
+    return MotionFrames(times, poses)

@@ -105,7 +105,7 @@ async function main() {
   setFrame(0);
   scene.updateMatrixWorld(true);
   const box = new THREE.Box3().setFromObject(scene);
-  for (let f = 0; f < F; f++) box.expandByPoint(new THREE.Vector3(hand[3 * f], hand[3 * f + 1], hand[3 * f + 2]));
+  for (let k = 0; k < hand.length; k += 3) box.expandByPoint(new THREE.Vector3(hand[k], hand[k + 1], hand[k + 2]));
   const sphere = box.getBoundingSphere(new THREE.Sphere());
   const radius = Math.max(sphere.radius, 0.05);
   const camera = new THREE.PerspectiveCamera(40, container.clientWidth / container.clientHeight, radius / 100, radius * 100);
@@ -198,6 +198,7 @@ async function main() {
   // for tests and scripts: the current frame, the arm's box on screen, an item's world matrix
   window.plannerView = {
     ready: true, frames: F, frame: () => frame, setFrame, render: () => renderer.render(scene, camera),
+    items: header.items.map((item) => ({ name: item.name, joint: item.joint, kind: item.kind })),
     itemMatrix: (i) => { objects[i].updateWorldMatrix(true, false); return Array.from(objects[i].matrixWorld.elements); },
     armBox: () => {
       arm.updateMatrixWorld(true);

@@ -1,0 +1,182 @@
+"""The 3-D view in a real browser: it draws, the slider moves the arm, it fetches nothing.
+
+Headless Debian chromium driven by playwright (its own browser download is not used). Where
+either is absent the tests skip with the reason; CI installs both (``.ci/run``). Independent
+truths: the screenshots' pixels (a blank or unchanged picture fails), the arm's own FK for the
+world matrix the page gives the hand, the browser's record of every request it made.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import planner as pl
+from planner import view
+
+DATA = Path(__file__).parent / "data" / "mbm" / "panda"
+SCENE = DATA / "problems" / "bookshelf_small_panda" / "scene0001.yaml"
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or "/usr/bin/chromium"
+FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--enable-unsafe-swiftshader",  # WebGL on the CPU (SwiftShader)
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+sync_api = pytest.importorskip(
+    "playwright.sync_api", reason="playwright is not installed (pip install '.[view]')"
+)
+if not os.path.isfile(CHROMIUM):
+    pytest.skip("no chromium browser (apt-get install chromium)", allow_module_level=True)
+
+Image = pytest.importorskip("PIL.Image")
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory):
+    with sync_api.sync_playwright() as p:
+        context = p.chromium.launch_persistent_context(
+            str(tmp_path_factory.mktemp("chromium-profile")),  # a new, empty --user-data-dir
+            executable_path=CHROMIUM,
+            headless=True,
+            args=FLAGS,
+            viewport={"width": 900, "height": 600},
+        )
+        yield context
+        context.close()
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return pl.robots.from_urdf(DATA / "panda.urdf", tip="panda_hand")
+
+
+def _motion(arm) -> pl.Trajectory:
+    """A rest-to-rest motion across the joint ranges (1.5 s)."""
+    t = np.linspace(0.0, 1.5, 31)
+    s = t / 1.5
+    blend = (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None]
+    a, b = arm.lower + 0.25 * (arm.upper - arm.lower), arm.lower + 0.75 * (arm.upper - arm.lower)
+    return pl.Trajectory(t, a + blend * (b - a), arm=arm)
+
+
+def _open(browser, url: str):
+    page = browser.new_page()
+    requests: list[str] = []
+    errors: list[str] = []
+    page.on("request", lambda r: requests.append(r.url))
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(url)
+    return page, requests, errors
+
+
+def _wait(frame) -> None:
+    frame.wait_for_function(
+        "window.plannerView && (window.plannerView.ready || window.plannerView.error)", timeout=90_000
+    )
+    assert frame.evaluate("window.plannerView.error || ''") == ""
+
+
+#: Press Play, then Pause as soon as the motion has moved (in the page: the machine's load cannot
+#: let the motion reach its end in between).
+_PLAY_THEN_PAUSE = """() => new Promise((resolve) => {
+  const button = document.getElementById("play");
+  button.click();
+  const check = () => {
+    const f = window.plannerView.frame();
+    if (f > 0) { button.click(); resolve(f); } else requestAnimationFrame(check);
+  };
+  requestAnimationFrame(check);
+})"""
+
+
+def _pixels(path: Path) -> np.ndarray:
+    return np.asarray(Image.open(path).convert("RGB"), dtype=float)
+
+
+def test_the_page_draws_and_the_slider_moves_the_arm(browser, panda, tmp_path):
+    traj = _motion(panda)
+    scene = pl.collision.Scene.from_moveit(SCENE)
+    shown = view.write_html(traj, panda, tmp_path / "motion.html", scene=scene, fps=20, min_clearance=0.0123)
+    page, requests, errors = _open(browser, (tmp_path / "motion.html").as_uri())
+    _wait(page)
+    page.wait_for_timeout(300)  # a requestAnimationFrame or two
+    assert "12.30 mm" in page.text_content("#clearance")
+    page.screenshot(path=tmp_path / "frame0.png")
+    first = _pixels(tmp_path / "frame0.png")
+    assert first.std() > 10.0  # not blank: a drawn scene, not one background colour
+    box0 = page.evaluate("window.plannerView.armBox()")
+
+    slider = page.locator("#slider").bounding_box()
+    y = slider["y"] + slider["height"] / 2
+    page.mouse.move(slider["x"] + 6, y)  # the thumb at frame 0
+    page.mouse.down()
+    page.mouse.move(slider["x"] + 0.75 * slider["width"], y, steps=8)
+    page.mouse.up()
+    page.wait_for_timeout(300)
+    frame = page.evaluate("window.plannerView.frame()")
+    assert 0.6 * (shown.frames - 1) <= frame <= 0.9 * (shown.frames - 1)
+    assert page.text_content("#time").startswith(f"t = {frame / (shown.frames - 1) * 1.5:.3f}")
+    page.screenshot(path=tmp_path / "frame1.png")
+    second = _pixels(tmp_path / "frame1.png")
+    box1 = page.evaluate("window.plannerView.armBox()")
+
+    changed = np.max(np.abs(second - first), axis=2) > 24
+    arm = np.zeros_like(changed)
+    for b in (box0, box1):
+        arm[
+            max(0, int(b["top"]) - 3) : int(b["bottom"]) + 4, max(0, int(b["left"]) - 3) : int(b["right"]) + 4
+        ] = True
+    overlays = np.zeros_like(changed)
+    for selector in ("#bar", "#info"):
+        r = page.locator(selector).bounding_box()
+        overlays[int(r["y"]) : int(r["y"] + r["height"]) + 1, int(r["x"]) : int(r["x"] + r["width"]) + 1] = (
+            True
+        )
+    assert changed[arm & ~overlays].mean() > 0.05  # the arm moved in its region
+    assert changed[~arm & ~overlays].mean() < 1e-3  # and nothing else did
+
+    # the hand's world matrix is the FK of the configuration at that frame
+    items = page.evaluate("window.plannerView.items")
+    hand = next(i for i, item in enumerate(items) if item["name"] == "panda_hand")
+    drawn = np.array(page.evaluate(f"window.plannerView.itemMatrix({hand})")).reshape(4, 4).T  # column-major
+    q = traj.at(np.linspace(0.0, 1.5, shown.frames)[frame])[0]
+    body = panda.geometry.bodies[panda.geometry.body_index("panda_hand")]
+    expected = panda.fk(q) @ np.linalg.inv(panda.tip_placement) @ body.shapes[0].pose
+    np.testing.assert_allclose(drawn, expected, atol=2e-5)
+
+    # play and pause
+    page.evaluate("window.plannerView.setFrame(0)")
+    paused = page.evaluate(_PLAY_THEN_PAUSE)
+    assert 0 < paused < shown.frames - 1
+    assert page.text_content("#play") == "Play"
+    page.wait_for_timeout(300)
+    assert page.evaluate("window.plannerView.frame()") == paused
+    assert errors == []
+    assert all(url.startswith(("file:", "blob:", "data:")) for url in requests), requests
+    page.close()
+
+
+def test_the_notebook_iframe_draws(browser, panda, tmp_path):
+    shown = view.show(_motion(panda), panda, fps=10)
+    (tmp_path / "notebook.html").write_text(f"<!DOCTYPE html><html><body>{shown._repr_html_()}</body></html>")
+    page, requests, errors = _open(browser, (tmp_path / "notebook.html").as_uri())
+    inner = page.frame_locator("iframe")
+    inner.locator("#slider").wait_for()
+    _wait(page.frames[1])
+    page.wait_for_timeout(300)
+    page.screenshot(path=tmp_path / "notebook.png")
+    pixels = _pixels(tmp_path / "notebook.png")
+    assert pixels[:500].std() > 10.0  # the iframe (520 px high) holds a drawing
+    assert errors == []
+    assert all(url.startswith(("file:", "blob:", "data:", "about:")) for url in requests), requests
+    page.close()
