@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import html
 import math
 
@@ -93,10 +94,10 @@ def clearance_of(traj: Trajectory, *, certificate=None, min_clearance=None) -> f
 
 
 def _arrays_of(drawables: list[Drawable], arrays: list[np.ndarray]) -> tuple[list[dict], list[dict]]:
-    """Return the page's item and mesh records, appending the mesh arrays (shared meshes once)."""
+    """Return the page's item and mesh records, appending the mesh arrays (equal meshes once)."""
     items: list[dict] = []
     meshes: list[dict] = []
-    seen: dict[tuple[int, int], int] = {}
+    seen: dict[tuple[bytes, bytes], int] = {}
     for d in drawables:
         s = d.shape
         record = {
@@ -109,7 +110,7 @@ def _arrays_of(drawables: list[Drawable], arrays: list[np.ndarray]) -> tuple[lis
         }
         if s.kind == "mesh":
             assert s.vertices is not None and s.faces is not None  # a mesh (checked by Shape)
-            key = (id(s.vertices), id(s.faces))
+            key = (hashlib.sha256(s.vertices.tobytes()).digest(), hashlib.sha256(s.faces.tobytes()).digest())
             if key not in seen:
                 seen[key] = len(meshes)
                 meshes.append({"vertices": len(arrays), "faces": len(arrays) + 1})

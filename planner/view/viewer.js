@@ -111,7 +111,15 @@ async function main() {
   const camera = new THREE.PerspectiveCamera(40, container.clientWidth / container.clientHeight, radius / 100, radius * 100);
   camera.up.set(0, 0, 1);
   const target = sphere.center.clone();
-  const orbit = { azimuth: -0.9, elevation: 0.45, distance: (0.8 * radius) / Math.sin((20 * Math.PI) / 180) };
+  // seen from the side of the line from the arm's base to the scene (both in view), else from the front right
+  let azimuth = -0.9;
+  if (header.items.some((item) => item.joint < 0)) {
+    const objects = new THREE.Box3();
+    world.children.forEach((child) => { if (child.isMesh) objects.expandByObject(child); });
+    const toward = objects.getCenter(new THREE.Vector3());
+    if (Math.hypot(toward.x, toward.y) > 1e-3) azimuth = Math.atan2(toward.y, toward.x) - 1.2;
+  }
+  const orbit = { azimuth, elevation: 0.45, distance: (0.8 * radius) / Math.sin((20 * Math.PI) / 180) };
   function place() {
     const c = Math.cos(orbit.elevation);
     camera.position.set(target.x + orbit.distance * c * Math.cos(orbit.azimuth),
