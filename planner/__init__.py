@@ -1,6 +1,6 @@
 """planner: optimization-based motion planning of redundant robot arms."""
 
-from planner import control, ik, kinematics, metrics, problems, robots, timing, trajopt
+from planner import control, export, ik, kinematics, metrics, problems, robots, timing, trajopt, view
 from planner.errors import (
     InfeasibleProblem,
     InvalidInput,
@@ -26,6 +26,7 @@ __all__ = [
     "Trajectory",
     "plan",
     "control",
+    "export",
     "ik",
     "kinematics",
     "metrics",
@@ -33,5 +34,6 @@ __all__ = [
     "robots",
     "timing",
     "trajopt",
+    "view",
 ]
 __version__ = "0.1.0"

@@ -392,7 +392,9 @@ def _view(args, term) -> tuple[int, str]:
     traj = _load_trajectory(args.traj)
     arm = from_urdf(args.robot, tip=args.tip)
     scene = None if args.scene is None else Scene.from_moveit(args.scene)
-    page = view.write_html(traj, arm, args.html, scene=scene, visual=args.visual, fps=args.fps)
+    page = view.write_html(
+        traj, arm, args.html, scene=scene, urdf=args.robot, visual=args.visual, fps=args.fps
+    )
     shown = (
         "no certificate" if page.min_clearance is None else f"min clearance {1e3 * page.min_clearance:.2f} mm"
     )

@@ -150,6 +150,31 @@ def test_a_single_cubic_takes_one_segment():
     assert chosen.max_deviation < 1e-13
 
 
+@settings(max_examples=12, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(3, 40), st.floats(0.05, 3.0), st.sampled_from([1e-6, 1e-4]))
+def test_the_fewest_points_of_sampled_motions_stay_within_tol(seed, samples, duration, tol):
+    rng = np.random.default_rng(seed)
+    t = np.sort(np.concatenate([[0.0, duration], rng.uniform(0.0, duration, samples - 2)]))
+    t = t[np.concatenate([[True], np.diff(t) > 1e-3])]
+    traj = pl.Trajectory(t, rng.normal(size=(t.shape[0], 3)).cumsum(axis=0) * 0.1)
+    message = export.joint_trajectory(traj, tol=tol)
+    assert _resampled_error(message, traj, rate=20_000.0) <= tol
+    assert export.points(traj, tol=tol).max_deviation <= tol
+
+
+def test_a_motion_with_a_jump_is_refused():
+    cubic = _single_cubic().cubic
+    jerk = np.array([[4.0, -3.0], [4.0, -3.0]])
+    q = np.stack([cubic.q[0], cubic.q[1], cubic.q[1] + 0.01])  # the third knot 10 mrad off the cubic
+    qd = np.stack([cubic.qd[0], cubic.qd[1], cubic.qd[1]])
+    qdd = np.stack([cubic.qdd[0], cubic.qdd[1], cubic.qdd[1]])
+    broken = KnotStates(q, qd, qdd, jerk, 1.6)
+    ends = [0, 2]  # samples at its two ends agree with it; its pieces do not meet at 0.8 s
+    traj = pl.Trajectory([0.0, 1.6], q[ends], qd=qd[ends], qdd=qdd[ends], cubic=broken)
+    with pytest.raises(pl.NotConverged, match="continuous"):
+        export.points(traj)
+
+
 # -- the must-show: 1 kHz quintic resampling ≤ 1e-6 rad ------------------------------------
 
 
@@ -213,6 +238,28 @@ def test_times_are_integer_nanoseconds_normalized_and_consistent():
             assert ns[:-1].tolist() == [round(k * NS / rate) for k in range(len(ns) - 1)]
         np.testing.assert_array_equal(message["points"][0]["positions"], traj.at(5.0)[0])
         np.testing.assert_array_equal(message["points"][-1]["positions"], traj.q[-1])
+
+
+def test_a_last_segment_of_nanoseconds_is_proven_without_overflow():
+    t = np.linspace(0.0, 1.000000002, 40)  # at 3 Hz the end comes 2 ns after the last grid point
+    traj = pl.Trajectory(t, np.column_stack([np.sin(2 * t), t**3]))
+    chosen = export.points(traj, rate=3.0)
+    assert chosen.ns[-2:].tolist() == [1_000_000_000, 1_000_000_002]
+    assert chosen.deviation[-1].max() < 1e-12  # a quintic over 2 ns, well conditioned
+    assert _resampled_error(export.joint_trajectory(traj, rate=3.0), traj) <= chosen.max_deviation * (
+        1 + 1e-9
+    )
+
+
+def test_a_break_a_hair_after_a_point_is_proven():
+    p = PiecewisePolynomial([0.0, 0.5 + 1e-13, 1.0], np.random.default_rng(3).normal(size=(4, 2, 1)))
+    starts = np.array([0.0, 0.5, 1.0])
+    states = np.stack([p(starts, nu) for nu in range(3)])
+    bound = export.deviation(p, starts, np.diff(starts), states)
+    t = np.linspace(0.5, 1.0, 50_001)
+    H = _hermite(0.5, (t - 0.5) / 0.5, states[:, 1], states[:, 2])
+    e = np.abs(H - p(t))
+    assert e.max() - 1e-12 <= bound[1, 0] <= e.max() + 2 * np.abs(np.diff(e, axis=0)).max() + 1e-12
 
 
 def test_a_trajectory_at_rest_at_one_time_is_one_point():

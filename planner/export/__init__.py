@@ -16,7 +16,7 @@ topic pub`` reads it), ``.json`` or ``.csv`` (uniform samples, 1 kHz by default)
 
 from planner.export.files import CSV_RATE, FORMATS, joint_trajectory, write
 from planner.export.points import DEFAULT_TOL, QuinticPoints, points
-from planner.export.quintic import deviation, quintic_taylor
+from planner.export.quintic import deviation, normalized_taylor, quintic_taylor
 
 __all__ = [
     "joint_trajectory",
@@ -25,6 +25,7 @@ __all__ = [
     "QuinticPoints",
     "deviation",
     "quintic_taylor",
+    "normalized_taylor",
     "DEFAULT_TOL",
     "CSV_RATE",
     "FORMATS",

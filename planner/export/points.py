@@ -27,7 +27,7 @@ import numpy as np
 
 from planner._checks import MAX_SAMPLES, check_instance, check_positive, check_size
 from planner.errors import NotConverged
-from planner.export.quintic import deviation, quintic_taylor
+from planner.export.quintic import deviation, normalized_taylor
 from planner.trajectory import Trajectory
 
 __all__ = ["QuinticPoints", "points", "DEFAULT_TOL", "MIN_TOL", "MAX_RATE"]
@@ -141,11 +141,12 @@ class _Motion:
         t = np.minimum(start + (stop - start)[owner] * fraction, self.p.end)
         states = np.stack([self.p(times, nu) for nu in range(3)])  # (3, C + 1, n)
         initial = np.broadcast_to(states[:, :1], (3, ends.shape[0], self.p.n))
-        H = quintic_taylor((ends - a) / _NS, initial, states[:, 1:])[:, owner]  # (6, M, n)
-        sigma = (t - start)[:, None]
-        value = H[5] / 120.0
+        T = (ends - a) / _NS
+        B = normalized_taylor(T, initial, states[:, 1:])[:, owner]  # (6, M, n)
+        s = ((t - start) / T[owner])[:, None]
+        value = B[5] / 120.0
         for i in range(4, -1, -1):
-            value = H[i] / math.factorial(i) + value * sigma
+            value = B[i] / math.factorial(i) + value * s
         worst = np.max(np.abs(value - self.p(t)), axis=1)
         out = np.zeros(ends.shape[0])
         np.maximum.at(out, owner, worst)
