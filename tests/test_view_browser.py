@@ -1,7 +1,8 @@
 """The 3-D view in a real browser: it draws, the slider moves the arm, it fetches nothing.
 
-Headless Debian chromium driven by playwright (its own browser download is not used). Where
-either is absent the tests skip with the reason; CI installs both (``.ci/run``). Independent
+Headless chromium driven by playwright: the one ``PLANNER_TEST_CHROMIUM`` names (``.ci/run``
+installs Debian's with apt-get, or else playwright's own, and names it), else Debian's on the
+PATH. Where there is no browser or no playwright the tests skip with the reason. Independent
 truths: the screenshots' pixels (a blank or unchanged picture fails), the arm's own FK for the
 world matrix the page gives the hand, the browser's record of every request it made.
 """
@@ -20,7 +21,12 @@ from planner import view
 
 DATA = Path(__file__).parent / "data" / "mbm" / "panda"
 SCENE = DATA / "problems" / "bookshelf_small_panda" / "scene0001.yaml"
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or "/usr/bin/chromium"
+CHROMIUM = (
+    os.environ.get("PLANNER_TEST_CHROMIUM")
+    or shutil.which("chromium")
+    or shutil.which("chromium-browser")
+    or "/usr/bin/chromium"
+)
 FLAGS = [
     "--no-sandbox",
     "--disable-gpu",
@@ -36,7 +42,11 @@ sync_api = pytest.importorskip(
     "playwright.sync_api", reason="playwright is not installed (pip install '.[view]')"
 )
 if not os.path.isfile(CHROMIUM):
-    pytest.skip("no chromium browser (apt-get install chromium)", allow_module_level=True)
+    pytest.skip(
+        f"no chromium browser at {CHROMIUM} (apt-get install chromium, or python -m playwright install"
+        " chromium and PLANNER_TEST_CHROMIUM=its path)",
+        allow_module_level=True,
+    )
 
 Image = pytest.importorskip("PIL.Image")
 
