@@ -322,8 +322,9 @@ def test_with_geometry_replaces_the_geometry():
     arm = pl.robots.hoap2()
     body = Body("box", arm.n, (Shape.box(0.1, 0.1, 0.1),))
     g = ArmGeometry((body,), source="test")
+    assert arm.geometry is not None and arm.geometry.source == "hoap2 (built-in capsules)"
     other = arm.with_geometry(g)
-    assert other.geometry is g and arm.geometry is None
+    assert other.geometry is g and arm.geometry.source == "hoap2 (built-in capsules)"
     np.testing.assert_array_equal(other.fk(np.zeros(arm.n)), arm.fk(np.zeros(arm.n)))
     assert other.with_geometry(None).geometry is None
     assert other.with_geometry(dataclasses.replace(g, source="again")).geometry.source == "again"

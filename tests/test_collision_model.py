@@ -335,7 +335,7 @@ def _one_line(excinfo) -> None:
 def test_bad_input_is_one_line():
     cm = model("box_panda", "spherized")
     with pytest.raises(InvalidInput) as e:
-        CollisionModel(pl.robots.armar7(), None)
+        CollisionModel(pl.robots.armar7().with_geometry(None), None)
     _one_line(e)
     assert "no collision geometry" in str(e.value)
     cases = [
