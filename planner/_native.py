@@ -3,7 +3,8 @@
 Parts of the toolkit run compiled C: the hand-cost derivatives of the trajectory optimizer
 (CasADi-generated for each arm, :mod:`planner.trajopt.nlp`) and the hand-written kernels of
 the IK (the θ1 search of ARMAR, :mod:`planner.ik.armar.native`, the q7 search of the Panda,
-the arm-angle search of SRS arms, the numeric IK), which are also built into the wheel when
+the arm-angle search of SRS arms, the numeric IK) and the sphere-pair distance kernel of the
+collision model (:mod:`planner.collision.distance`), which are also built into the wheel when
 the package is built. The same
 folder keeps the trajectory optimizer's built NLPs, serialized by CasADi
 (:func:`store_checked`, :func:`read_checked`). What is compiled at run time is kept under
