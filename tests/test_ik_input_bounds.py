@@ -3,7 +3,9 @@
 solve_numeric's target and seed go through the validation layer (``planner._checks``), its
 counts are integers in range (``MAX_ITERATIONS``, ``MAX_RESTARTS``, ``MAX_SEED``), its flags
 bools; SrsIK and PandaIK bound a pose's translation by ``MAX_MAGNITUDE`` (1e6 m),
-``per_interval`` by ``MAX_PER_INTERVAL`` and ``follow``'s dt by ``MIN_DT`` and ``MAX_DT``.
+``per_interval`` by ``MAX_PER_INTERVAL`` and ``follow``'s dt by ``MIN_DT`` and ``MAX_DT``;
+ArmarIK's and PandaIK's ``nearest`` take a real margin only (no bool, array or 400-digit
+integer), ArmarIK.follow checks dt, pull and humanlike.
 Every call runs with NumPy warnings turned into errors (an overflow on the way to a refusal
 is a failure). Accepted inputs are checked against forward kinematics; a pose between the
 arm's reach and the bound is refused as Unreachable, the truth being the arm's length
@@ -243,3 +245,48 @@ def test_not_rigid_refuses_extreme_rotation_entries_without_overflow():
     Ts[2, 1, 2] = -1e308
     Ts[3, 2, 1] = np.nan
     assert _strict(srs_solver._not_rigid, Ts).tolist() == [False, True, True, True]
+
+
+# -- ArmarIK and PandaIK: the margin of nearest, ArmarIK.follow's options ------------------
+ARMAR = pl.robots.armar7()
+ARMAR_IK = pl.ik.ArmarIK(ARMAR)
+Q_ARMAR = np.array([0.2, 0.3, -0.2, 0.9, 0.1, 0.2, -0.1])
+MARGINS = {  # the solver, a configuration and its pose
+    "armar": (ARMAR, ARMAR_IK, Q_ARMAR, ARMAR.fk(Q_ARMAR)),
+    "panda": CLOSED["panda"],
+}
+
+
+@pytest.mark.parametrize("kind", MARGINS)
+@pytest.mark.parametrize(
+    "margin",
+    [pytest.param(-(10**400), id="-10**400"), 10**400, True, np.bool_(True), np.zeros(2), "0.1", -0.1, 5.0],
+)
+def test_nearest_refuses_bad_margins(kind, margin):
+    _, ik, q, T = MARGINS[kind]
+    with pytest.raises(pl.InvalidInput, match=r"margin must be an angle in \[0, [0-9.]+\) rad .*, got"):
+        _strict(ik.nearest, T, q, margin=margin)
+
+
+@pytest.mark.parametrize("kind", MARGINS)
+def test_nearest_keeps_a_margin_given_as_a_numpy_number(kind):
+    arm, ik, q, T = MARGINS[kind]
+    s = _strict(ik.nearest, T, q, margin=np.float64(0.05))
+    assert np.all(s >= arm.lower + 0.05 - 1e-12) and np.all(s <= arm.upper - 0.05 + 1e-12)
+    assert np.max(np.abs(arm.fk(s) - T)) < 1e-9
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"dt": pytest.param}, r"dt \[s\]: expected a number ≥ 1e-06 and ≤ 10, got a function"),
+        ({"dt": 2**63}, r"dt \[s\]: expected a number ≥ 1e-06 and ≤ 10, got an integer of 19 digits"),
+        ({"pull": {}}, r"pull: expected a finite number ≥ 0 and ≤ 1e\+09, got a table"),
+        ({"pull": -1.0}, r"pull: expected a finite number ≥ 0 and ≤ 1e\+09, got -1\.0"),
+        ({"humanlike": np.array([True, False])}, r"humanlike: expected True or False, got an array"),
+    ],
+)
+def test_armar_follow_refuses_bad_options(kwargs, message):
+    T = ARMAR.fk(Q_ARMAR)
+    with pytest.raises(pl.InvalidInput, match=message):
+        _strict(ARMAR_IK.follow, np.array([T, T]), **kwargs)

@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner._checks import as_matrix
+from planner._checks import MAX_DT, MAX_WEIGHT, MIN_DT, as_matrix, check_flag, check_number, check_positive
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.tracking import _exp_rotation, _log_rotation, _own_step
 from planner.trajectory import Trajectory
@@ -83,9 +83,9 @@ def follow(ik, Ts, *, q0=None, humanlike: bool = True, pull: float = 0.1, dt: fl
     humanlike : bool
         Pull every sample towards the Soechting & Flanders posture with weight ``pull``.
     pull : float
-        μ ≥ 0 above.
+        μ above, within [0, MAX_WEIGHT] = [0, 1e9].
     dt : float
-        Sample period [s]: the trajectory's t = i·dt.
+        Sample period [s]: the trajectory's t = i·dt, within [MIN_DT, MAX_DT] = [1e-6, 10].
 
     Returns
     -------
@@ -105,11 +105,9 @@ def follow(ik, Ts, *, q0=None, humanlike: bool = True, pull: float = 0.1, dt: fl
     Ts = as_matrix(Ts, (-1, 4, 4), "Ts")
     if Ts.shape[0] < 1:
         raise InvalidInput("Ts must hold at least one pose, shape (N, 4, 4) with N ≥ 1")
-    if not (np.isfinite(dt) and dt > 0):
-        raise InvalidInput(f"dt must be a positive time step in seconds, got {dt!r}")
-    if not (np.isfinite(pull) and pull >= 0):
-        raise InvalidInput(f"pull must be ≥ 0, got {pull!r}")
-    mu = float(pull) if humanlike else 0.0
+    dt = check_positive(dt, "dt [s]", min=MIN_DT, max=MAX_DT)
+    pull = check_number(pull, "pull", min=0.0, max=MAX_WEIGHT)
+    mu = pull if check_flag(humanlike, "humanlike") else 0.0
     n = Ts.shape[0]
     poses = [ik._pose(Ts[i], f"Ts[{i}]") for i in range(n)]
     q = np.empty((n, 7))

@@ -11,6 +11,7 @@ of intervals (:mod:`planner.ik.armar.intervals`), and choices in it are 1-D prob
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import replace
 
 import numpy as np
@@ -26,6 +27,7 @@ from planner._checks import (
     check_number,
     fmt,
     fmt_vector,
+    show,
 )
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.armar.closed_form import (
@@ -368,7 +370,7 @@ class ArmarIK:
         wts = np.ones(7) if weights is None else as_vector(weights, 7, "weights")
         if np.any(wts < 0) or not np.any(wts > 0):
             raise InvalidInput("weights must be ≥ 0 with at least one > 0")
-        if margin != 0.0:
+        if type(margin) not in (int, float) or margin != 0:  # anything but a plain 0: checked
             inner = self._shrunk(margin)
             try:
                 return inner.nearest(T, q_ref, weights=wts)
@@ -414,15 +416,16 @@ class ArmarIK:
 
     def _shrunk(self, margin) -> ArmarIK:
         """Return this solver with every joint range shrunk by ``margin`` rad at both ends (cached)."""
-        try:
-            m = float(margin)
-        except (TypeError, ValueError):
+        real = isinstance(margin, numbers.Real) and not isinstance(margin, (bool, np.bool_))
+        try:  # a real number (not a bool, an array or a string) within float range
+            m = float(margin) if real else math.nan
+        except OverflowError:
             m = math.nan
         half = 0.5 * float(np.min(self.upper - self.lower))
         if not (0.0 <= m < half):
             raise InvalidInput(
                 f"margin must be an angle in [0, {half:.4f}) rad (half the narrowest joint range), "
-                f"got {margin!r}"
+                f"got {show(margin)}"
             )
         if m not in self._inner:
             inner = object.__new__(ArmarIK)

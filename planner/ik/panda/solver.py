@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from planner._checks import (
     as_vector,
     check_count,
     check_number,
+    show,
 )
 from planner.errors import InvalidInput, Unreachable
 from planner.ik.panda import native
@@ -270,7 +272,14 @@ class PandaIK:
         keeps that margin, the nearest within the full limits is returned.
         """
         c = self._c
-        if c is not None and weights is None and margin == 0.0 and _plain(T, (4, 4)) and _plain(q_ref, (7,)):
+        if (
+            c is not None
+            and weights is None
+            and type(margin) is float
+            and margin == 0.0
+            and _plain(T, (4, 4))
+            and _plain(q_ref, (7,))
+        ):
             # one call: C tests T and q_ref as as_pose and check_q do (else they run and say why)
             status, q, _, _ = c.nearest(T, q_ref, None, N_GRID, pose_tol=_POSE_TOL, q_bound=MAX_MAGNITUDE)
             if status == 0:
@@ -284,7 +293,7 @@ class PandaIK:
         wts = None if weights is None else as_vector(weights, 7, "weights")
         if wts is not None and (np.any(wts < 0) or not np.any(wts > 0)):
             raise InvalidInput("weights must be ≥ 0 with at least one > 0")
-        if margin != 0.0:
+        if type(margin) not in (int, float) or margin != 0:  # anything but a plain 0: checked
             try:
                 return self._shrunk(margin)._checked_nearest(T, q_ref, wts)
             except Unreachable:
@@ -305,15 +314,16 @@ class PandaIK:
 
     def _shrunk(self, margin) -> PandaIK:
         """Return this solver with every joint range shrunk by ``margin`` rad at both ends (cached)."""
-        try:
-            m = float(margin)
-        except (TypeError, ValueError):
+        real = isinstance(margin, numbers.Real) and not isinstance(margin, (bool, np.bool_))
+        try:  # a real number (not a bool, an array or a string) within float range
+            m = float(margin) if real else math.nan
+        except OverflowError:
             m = math.nan
         half = 0.5 * float(np.min(self.upper - self.lower))
-        if isinstance(margin, bool) or not (0.0 <= m < half):
+        if not (0.0 <= m < half):
             raise InvalidInput(
                 f"margin must be an angle in [0, {half:.4f}) rad (half the narrowest joint range), "
-                f"got {margin!r}"
+                f"got {show(margin)}"
             )
         if m not in self._inner:
             p = dataclasses.replace(self.params, lower=self.lower + m, upper=self.upper - m)
