@@ -148,7 +148,10 @@ class OptimumInfo(Result):
     (``derivatives``, ``warm_start``, ``constraint_multipliers``, ``solves``,
     ``interval_limits``, ``joint_weight``), the hand cost (``hand_jerk``), a hand target
     (``target_error``), a feasible seed (``seed_cost``), a QP's IK end (``q_goal_from``),
-    an optimality gap's optimum (``seeded``: whether the solve from the rollout worked).
+    an optimality gap's optimum (``seeded``: whether the solve from the rollout worked),
+    via points (``via``: each one's achieved time and errors; ``via_solves``: the solves of
+    the free-time search, 1 when every time is given), the QP's ``kkt_joints`` (the joints
+    whose QP no inequality constrained: solved as its equality-constrained KKT system).
     """
 
     cost_kind: str
@@ -176,6 +179,9 @@ class OptimumInfo(Result):
     q_goal_from: str | None = _optional()
     target_error: float | None = _optional()
     seeded: bool | None = _optional()
+    via: list | None = _optional()
+    via_solves: int | None = _optional()
+    kkt_joints: int | None = _optional()
 
 
 @dataclass(frozen=True, kw_only=True)

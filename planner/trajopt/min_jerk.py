@@ -15,7 +15,8 @@ q0 + Δq (10s³ − 15s⁴ + 6s⁵), of cost 720 ‖Δq‖² / T⁵ (Flash & Hog
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -39,7 +40,7 @@ from planner._checks import (
     check_positive,
     check_samples,
 )
-from planner.errors import InvalidInput, NotConverged
+from planner.errors import InvalidInput, NotConverged, PlannerError
 from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
@@ -57,6 +58,7 @@ from planner.trajopt.transcription import (
     resample_guess,
     velocity_midpoints,
 )
+from planner.trajopt.via import VIA_SLACK, Via, checked_vias, locate, search, spread_times, weights
 
 __all__ = ["min_jerk", "solve"]
 
@@ -207,9 +209,12 @@ class _Problem:
     seed: Trajectory | None
     solver: str
     joint_weight: float
+    via: tuple[Via, ...] = ()
 
 
-def _problem(arm, q0, target, q_goal, duration, knots, cost, v_max, a_max, j_max, seed, solver, joint_weight):
+def _problem(
+    arm, q0, target, q_goal, duration, knots, cost, v_max, a_max, j_max, seed, solver, joint_weight, via=None
+):
     """Every argument of :func:`solve` checked (InvalidInput otherwise), as a :class:`_Problem`."""
     check_instance(arm, "arm", Arm, "a planner.robots.Arm")
     n = arm.n
@@ -233,16 +238,34 @@ def _problem(arm, q0, target, q_goal, duration, knots, cost, v_max, a_max, j_max
     else:
         target = as_target(target, "target (a (3,) position [m] or a (4, 4) pose)", bound=MAX_MAGNITUDE)
         kind = "position" if target.shape == (3,) else "pose"
+    via = checked_vias(via, arm, duration)
+    hand_via = any(v.hand_kind for v in via)
     if solver is None:
-        solver = "qp" if cost == "joint" else "ipopt"
+        solver = "qp" if cost == "joint" and not hand_via else "ipopt"
     if not (isinstance(solver, str) and solver in ("ipopt", "qp")):  # the QP solvers' names import qpsolvers
         solver = check_choice(solver, "solver", ("ipopt", "qp", *qp_solvers()))
     if solver != "ipopt" and cost == "hand":
         raise InvalidInput("the hand cost is not quadratic in the joints: use solver='ipopt'")
+    if solver != "ipopt" and hand_via:
+        raise InvalidInput("a hand via point is not linear in the joints: use solver='ipopt'")
     seed = _checked_seed(seed, n)
     layout = Layout(n, knots)
     return _Problem(
-        arm, q0, target, q_goal, kind, duration, layout, cost, v_max, a_max, j_max, seed, solver, joint_weight
+        arm,
+        q0,
+        target,
+        q_goal,
+        kind,
+        duration,
+        layout,
+        cost,
+        v_max,
+        a_max,
+        j_max,
+        seed,
+        solver,
+        joint_weight,
+        via,
     )
 
 
@@ -270,17 +293,64 @@ def _fixed_end(pb: _Problem, info: dict):
     return None, pb.kind, q_end
 
 
-def _solve_qp(pb: _Problem, lb, ub, hull):
-    """Solve the joint cost as per-joint QPs: (x, λ_x, record, f) with f = h_s Σ‖u_k‖² (normalized)."""
+def _solve_qp(pb: _Problem, lb, ub, hull, s=None):
+    """Solve the joint cost as per-joint QPs: (x, λ_x, record, f) with f = h_s Σ‖u_k‖² (normalized).
+
+    ``s``: the normalized times of the via points (joint ones: the QP has no hand rows).
+    """
     layout = pb.layout
     qp_solver = None if pb.solver == "qp" else pb.solver
-    x, mult, record = solve_joint_qp(layout, lb, ub, hull, solver=qp_solver)
+    rows = [] if s is None else _qp_via_rows(pb, s)
+    x, mult, record = solve_joint_qp(layout, lb, ub, hull, solver=qp_solver, via=[r[:5] for r in rows])
     record["build_time"] = 0.0
+    via_multipliers = record.pop("via_multipliers")
+    if s is not None:
+        record["via_gradient"] = _via_gradient(layout, x, rows, via_multipliers, len(s))
     return x, mult, record, float(layout.h * np.sum(x[layout.block("u")] ** 2))
 
 
+def _qp_via_rows(pb: _Problem, s) -> list[tuple]:
+    """Return the QP rows (k, τ, order, lo, hi, via index) of the via points at normalized times s.
+
+    A configuration's value within ± tol (order 0); a stop's velocity and acceleration 0
+    (orders 1 and 2).
+    """
+    rows, zero = [], np.zeros(pb.arm.n)
+    for i, (v, si) in enumerate(zip(pb.via, s, strict=True)):
+        k, tau = locate(float(si), pb.layout.intervals)
+        if v.kind == "q":
+            rows.append((k, tau, 0, v.value - v.tol, v.value + v.tol, i))
+        if v.stop:
+            rows += [(k, tau, 1, zero, zero, i), (k, tau, 2, zero, zero, i)]
+    return rows
+
+
+def _via_gradient(layout: Layout, x, rows, multipliers, m: int) -> np.ndarray:
+    """Return ∂V/∂s (m,): Σ over each via's rows of λ · (the next derivative of the cubic at its time).
+
+    The envelope theorem on the rows (k, τ, order, …, via index) with multipliers (R, n)
+    (:mod:`planner.trajopt.via`); normalized units.
+    """
+    Q, V, A, U = layout.split(x)
+    grad = np.zeros(m)
+    for (k, tau, order, _, _, i), lam in zip(rows, multipliers, strict=True):
+        w = weights(tau, order + 1)
+        rate = w[0] * Q[k] + w[1] * V[k] + w[2] * A[k] + w[3] * U[k]
+        grad[i] += float(lam @ rate)
+    return grad
+
+
 def _solve_ipopt(
-    pb: _Problem, kind: str, end, q_end, bounds_: tuple[np.ndarray, np.ndarray], hull, vel, info: dict
+    pb: _Problem,
+    kind: str,
+    end,
+    q_end,
+    bounds_: tuple[np.ndarray, np.ndarray],
+    hull,
+    vel,
+    info: dict,
+    s=None,
+    previous: dict | None = None,
 ):
     """Solve the transcription by IPOPT, re-solved while rows are missing.
 
@@ -290,18 +360,38 @@ def _solve_ipopt(
     (x, λ_x, record, f) with f the normalized objective, the record's solve time and
     iterations summed over the solves. A feasible seed's cost is recorded, and an optimum
     worse than it refused (NotConverged).
+
+    ``s``: the via points' normalized times (the record's ``via_gradient`` is ∂f/∂s);
+    ``previous``: {"guess": normalized variables to start from} and, within a free-time
+    search, the last solve {"x", "lam_x", "lam_g", "rows"}, which warm-starts this one
+    (updated here).
     """
     arm, layout = pb.arm, pb.layout
     lb, ub = bounds_
-    x0 = resample_guess(layout, pb.seed) if pb.seed is not None else quintic_guess(layout, pb.q0, q_end)
+    if previous and "guess" in previous:
+        x0 = previous["guess"]
+    else:
+        x0 = resample_guess(layout, pb.seed) if pb.seed is not None else quintic_guess(layout, pb.q0, q_end)
+    signature = tuple(v.signature() for v in pb.via)
     rows = {"hull": False, "velocity": vel is not None and _guess_needs_rows(layout, x0, vel)}
-    nlp, build = hand_nlp(arm, layout, pb.cost, kind, **rows)
+    if previous and "rows" in previous:
+        rows = dict(previous["rows"])
+    nlp, build = hand_nlp(arm, layout, pb.cost, kind, **rows, vias=signature)
     p = nlp.parameters(pb.joint_weight, None if kind == "q" else pb.target)
-    warm = _seed_multipliers(pb.seed, layout, nlp, pb.cost, kind)
+    warm = _seed_multipliers(pb.seed, layout, nlp, pb.cost, kind) if not pb.via else None
+    via_rows = None
+    if pb.via:
+        p = np.r_[p, nlp.via_parameters(pb.via, s)]
+        via_rows = nlp.via_bounds(pb.via)
+        x0, lb, ub = _with_via_configurations(pb, x0, lb, ub, s)
+        if previous and "x" in previous and previous["x"].size == x0.size:
+            x0, warm = previous["x"], (previous["lam_x"], previous["lam_g"])
     start, spent, iterations, solves = x0, 0.0, 0, 0
     near = _near_limits(layout, *checked_limits(arm, pb.q0, end), pb.q0, end)
     while True:
         given = {"hull": hull if rows["hull"] else None, "velocity": vel if rows["velocity"] else None}
+        if via_rows is not None:
+            given["via"] = via_rows
         x, mult, record = nlp.solve(lb, ub, p, start, multipliers=warm, **given)
         spent, iterations, solves = (
             spent + record["solve_time"],
@@ -312,17 +402,40 @@ def _solve_ipopt(
         if more == rows:
             break
         rows, start, warm = more, x, None
-        nlp, extra = hand_nlp(arm, layout, pb.cost, kind, **rows)
+        nlp, extra = hand_nlp(arm, layout, pb.cost, kind, **rows, vias=signature)
         build += extra
     record.update(solve_time=spent, iterations=iterations, solves=solves, build_time=build)
     info["interval_limits"] = "bezier" if rows["hull"] else "knots"
     info["velocity_midpoints"] = rows["velocity"]
     f_opt, _ = nlp.evaluate(x, p)
-    _compare_with_seed(pb, nlp, p, x0, f_opt, given, bounds_, info)
+    _compare_with_seed(pb, nlp, p, x0, f_opt, given, (lb, ub), info)
+    if s is not None:
+        lam_g = np.asarray(record["constraint_multipliers"])
+        record["via_gradient"] = nlp.via_gradient(x, lam_g, s)
+        if previous is not None:
+            previous.update(x=x, lam_x=mult, lam_g=lam_g, rows=rows)
     if pb.cost == "hand":
         info["hand_jerk"] = float(nlp.hand_cost(x)) / pb.duration**5
     info["joint_weight"] = pb.joint_weight
     return x, mult, record, f_opt
+
+
+def _with_via_configurations(pb: _Problem, x0, lb, ub, s):
+    """Append the hand via points' configuration variables z_v to x0, lb, ub (unbounded).
+
+    Each starts at the guess's q(s_v) (:mod:`planner.trajopt.nlp`: the rows z_v − q(s_v) = 0).
+    """
+    layout = pb.layout
+    Q, V, A, U = layout.split(x0)
+    Z = []
+    for v, si in zip(pb.via, s, strict=True):
+        if v.hand_kind:
+            k, tau = locate(float(si), layout.intervals)
+            Z.append(weights(tau, 0) @ np.array([Q[k], V[k], A[k], U[k]]))
+    if not Z:
+        return x0, lb, ub
+    free = np.full(len(Z) * layout.n, np.inf)
+    return np.r_[x0, np.ravel(Z)], np.r_[lb, -free], np.r_[ub, free]
 
 
 def _rows_needed(layout: Layout, x, rows: dict, near, vel) -> dict:
@@ -358,6 +471,153 @@ def _compare_with_seed(pb: _Problem, nlp, p, x0, f_opt: float, given: dict, boun
                 status="worse_than_seed",
                 solver="ipopt",
             )
+
+
+def _start_times(pb: _Problem, end, q_end) -> np.ndarray:
+    """Return the normalized via times to start from (:func:`planner.trajopt.via.spread_times`).
+
+    The chords between the start, the via points and the end in hand positions when a via
+    point or the target is of the hand, else in configurations.
+    """
+    arm = pb.arm
+    q_last = end if end is not None else q_end
+    if pb.kind == "q" and not any(v.hand_kind for v in pb.via):
+        points = [pb.q0, *(v.value for v in pb.via), q_last]
+    else:
+
+        def position(v: Via) -> np.ndarray:
+            return (
+                arm.position(v.value)
+                if v.kind == "q"
+                else (v.value if v.kind == "position" else v.value[:3, 3])
+            )
+
+        goal = (
+            arm.position(q_last)
+            if pb.target is None
+            else (pb.target if pb.kind == "position" else pb.target[:3, 3])
+        )
+        points = [arm.position(pb.q0), *(position(v) for v in pb.via), goal]
+    return spread_times(pb.via, np.array(points, dtype=float), pb.duration)
+
+
+def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info: dict):
+    """Solve through the via points: (x, λ_x, record, f, s) with s the normalized via times.
+
+    Given times: one solve (the QP, or IPOPT with the re-solves of :func:`_solve_ipopt`).
+    Free times: the nested search of :func:`planner.trajopt.via.search` over solves at fixed
+    times, each giving the cost and its gradient in the times; the record's times and
+    iterations summed over them (``info["via_solves"]`` solves).
+    """
+    s0 = _start_times(pb, end, q_end)
+    free = np.array([v.t is None for v in pb.via])
+    seen: dict[bytes, tuple] = {}
+    previous: dict = {}  # IPOPT: the guess, then each solve of the search warm-starts the next
+    if pb.solver == "ipopt" and pb.seed is None:
+        guess = _joint_guess(pb, q_end if end is None else end)
+        if guess is not None:
+            previous["guess"], s0 = guess
+
+    def solve_at(s):
+        key = np.asarray(s, dtype=float).tobytes()
+        if key not in seen:
+            local: dict = {}  # what this solve records (rows imposed, hand jerk, ...)
+            if pb.solver != "ipopt":
+                out = _solve_qp(pb, *bounds_, hull, s)
+            else:
+                out = _solve_ipopt(pb, kind, end, q_end, bounds_, hull, vel, local, s=s, previous=previous)
+            seen[key] = (out, local)
+        return seen[key][0]
+
+    def evaluate(s):
+        _, _, record, f = solve_at(s)
+        return f, record["via_gradient"]
+
+    s, solves = search(evaluate, s0, free) if free.any() else (s0, 1)
+    x, mult, record, f = solve_at(s)
+    info.update(seen[np.asarray(s, dtype=float).tobytes()][1])
+    spent = [out[2] for out, _ in seen.values()]
+    record = dict(record, solve_time=sum(r["solve_time"] for r in spent))
+    record["build_time"] = sum(r.get("build_time", 0.0) for r in spent)
+    if all(r.get("iterations") is not None for r in spent):
+        record["iterations"] = sum(r["iterations"] for r in spent)
+    info["via_solves"] = solves
+    return x, mult, record, f, s
+
+
+def _joint_guess(pb: _Problem, q_end):
+    """Return (normalized variables, via times) of the joint-cost QP through the via points, or None.
+
+    The guess of an IPOPT solve through via points: a hand via point replaced by a
+    configuration reaching it (numeric IK from the previous via point's, from q0 first), the
+    same bounds and free times, the end fixed at ``q_end``; None when an IK or the QP fails
+    (IPOPT then starts from the quintic to q_end and the spread times).
+    """
+    from planner.ik import solve_numeric
+
+    vias, q_seed = [], pb.q0
+    try:
+        for v in pb.via:
+            q_v = (
+                v.value if v.kind == "q" else np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
+            )
+            vias.append(Via.joint(q_v, t=v.t, tol=v.tol if v.kind == "q" else 0.0, stop=v.stop))
+            q_seed = q_v
+        joint = replace(pb, cost="joint", solver="qp", q_goal=q_end, target=None, kind="q", via=tuple(vias))
+        layout, arm = pb.layout, pb.arm
+        lb, ub = bounds(layout, arm, pb.q0, q_end, pb.duration, pb.v_max, pb.a_max, pb.j_max)
+        hull = bezier_bounds(layout, arm, pb.q0, q_end)
+        x, _, _, _, s = _solve_through(joint, "q", q_end, q_end, (lb, ub), hull, None, {})
+    except PlannerError:
+        return None
+    return x, s
+
+
+def _via_report(pb: _Problem, sol: Solution, s, solver: str) -> list[dict]:
+    """Return each via point's achieved time and errors, checked (NotConverged beyond tolerance).
+
+    Per via: kind, t [s], free, tol, rot_tol, stop, error (max_j |q_j(t) − q_v,j| [rad] or
+    ‖p(q(t)) − p_v‖ [m]), rot_error [rad] (a pose: the angle of R_vᵀ R), speed and
+    acceleration (a stop: max_j |q̇_j(t)| [rad/s], |q̈_j(t)| [rad/s²]), evaluated on the
+    exact cubic; beyond tol (or 0) by more than :data:`~planner.trajopt.via.VIA_SLACK`, the
+    solve is refused.
+    """
+    times = np.asarray(s, dtype=float) * pb.duration
+    q, qd, qdd, _ = sol.sample(times)
+    out = []
+    for i, v in enumerate(pb.via):
+        rec: dict[str, Any] = {"kind": v.kind, "t": float(times[i]), "free": v.t is None, "tol": v.tol}
+        rec["stop"] = v.stop
+        if v.kind == "q":
+            rec["error"] = float(np.max(np.abs(q[i] - v.value)))
+        else:
+            T = pb.arm.fk(q[i])
+            p = v.value if v.kind == "position" else v.value[:3, 3]
+            rec["error"] = float(np.linalg.norm(T[:3, 3] - p))
+            if v.kind == "pose":
+                rec["rot_tol"] = v.rot_tol
+                rec["rot_error"] = _angle(v.value[:3, :3].T @ T[:3, :3])
+        excess = {"error": rec["error"] - v.tol}
+        if "rot_error" in rec:
+            excess["rot_error"] = rec["rot_error"] - v.rot_tol
+        if v.stop:
+            rec["speed"], rec["acceleration"] = float(np.max(np.abs(qd[i]))), float(np.max(np.abs(qdd[i])))
+            excess.update(speed=rec["speed"], acceleration=rec["acceleration"])
+        worst = max(excess, key=lambda key: excess[key])
+        if excess[worst] > VIA_SLACK:
+            raise NotConverged(
+                f"the optimized motion misses via[{i}] ({v.describe()}): its {worst} is "
+                f"{rec[worst]:.3g} beyond the tolerance by {excess[worst]:.3g}",
+                status="via_missed",
+                solver=solver,
+            )
+        out.append(rec)
+    return out
+
+
+def _angle(R: np.ndarray) -> float:
+    """Return the rotation angle [rad] of R, 2 asin(‖R − I‖_F / √8) (accurate near 0 and π)."""
+    return float(2.0 * np.arcsin(min(1.0, np.linalg.norm(R - np.eye(3)) / np.sqrt(8.0))))
 
 
 def _verified(pb: _Problem, layout: Layout, x, end, solver: str, info: dict) -> Solution:
@@ -406,13 +666,14 @@ def solve(
     seed=None,
     solver: str | None = None,
     joint_weight: float = 1e-4,
+    via=None,
 ):
     """Solve the transcription; returns (:class:`Solution`, :class:`~planner.results.OptimumInfo`).
 
     Same arguments as :func:`min_jerk` (its ``dt`` aside).
     """
     pb = _problem(
-        arm, q0, target, q_goal, duration, knots, cost, v_max, a_max, j_max, seed, solver, joint_weight
+        arm, q0, target, q_goal, duration, knots, cost, v_max, a_max, j_max, seed, solver, joint_weight, via
     )
     layout, duration = pb.layout, pb.duration
     info = {"cost_kind": pb.cost, "knots": layout.knots, "duration": duration, "target_kind": pb.kind}
@@ -421,13 +682,19 @@ def solve(
     hull = bezier_bounds(layout, arm, pb.q0, end)
     vel = velocity_midpoints(layout, duration, pb.v_max)
     info["velocity_midpoints"] = vel is not None
-    if pb.solver != "ipopt":
+    s = None
+    if pb.via:
+        x, mult, record, f_opt, s = _solve_through(pb, kind, end, q_end, (lb, ub), hull, vel, info)
+    elif pb.solver != "ipopt":
         x, mult, record, f_opt = _solve_qp(pb, lb, ub, hull)
     else:
         x, mult, record, f_opt = _solve_ipopt(pb, kind, end, q_end, (lb, ub), hull, vel, info)
     midpoint = record.pop("midpoint_multipliers")
+    record.pop("via_gradient", None)
     info.update(record)
     sol = _verified(pb, layout, x, end, record["solver"], info)
+    if s is not None:
+        info["via"] = _via_report(pb, sol, s, record["solver"])
     info["cost"] = f_opt / duration**5
     info["joint_jerk"] = sol.joint_cost
     info["multipliers"] = _multipliers(layout, mult, midpoint)
@@ -452,6 +719,7 @@ def min_jerk(
     seed=None,
     solver: str | None = None,
     joint_weight: float = 1e-4,
+    via=None,
     dt: float | None = None,
 ) -> Trajectory:
     """Minimum-jerk rest-to-rest trajectory from q0 (module docstring for the problem).
@@ -583,6 +851,7 @@ def min_jerk(
         seed=seed,
         solver=solver,
         joint_weight=joint_weight,
+        via=via,
     )
     if dt is None:
         t = sol.times

@@ -76,6 +76,7 @@ from planner._native import (
 from planner._silence import silenced
 from planner.errors import InfeasibleProblem, NotConverged
 from planner.trajopt.transcription import Layout, cubic_range, quadratic_range
+from planner.trajopt.via import locate, weights
 
 __all__ = ["HandNLP", "hand_nlp", "interval_excess", "nlp_key", "velocity_excess"]
 
@@ -279,7 +280,9 @@ def _compiled(functions, name: str, *, differentiated=()):
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m: int):
+def _hessian_of_lagrangian(
+    arm, layout: Layout, interval_hess, terminal: str, m: int, *, size: int, n_p: int, hand_rows=()
+):
     """Build the exact Hessian of the Lagrangian from the interval blocks.
 
     The exact ∇²ₓ(λ_f f + λ_gᵀ g) assembled from the interval blocks (the hand cost of
@@ -290,11 +293,15 @@ def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m:
     end Hessian touch disjoint entries, so triu(Pᵀ blkdiag(H_k) P + S_endᵀ H_end S_end) is
     one gather of their nonzeros (the index map is found once, by assembling the blocks'
     nonzero indices with the same formula), plus the regularization on the jerk diagonal.
+    The hand rows of via points (``hand_rows``: (Hessian function, z offset in x, p offset,
+    λ_g offset) each, :func:`_via_hand_rows`) add the Hessian of λᵀg(z) on their own
+    configuration variable z, disjoint from the rest; ``size`` and ``n_p`` are the sizes of
+    x and p.
     """
     import casadi as ca
 
     n, K, N, h = layout.n, layout.knots, layout.intervals, layout.h
-    x, p = ca.MX.sym("x", layout.size), ca.MX.sym("p", 13)
+    x, p = ca.MX.sym("x", size), ca.MX.sym("p", n_p)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", m)
     blocks = [ca.reshape(x[layout.block(b)], n, -1) for b in ("q", "dq", "ddq", "u")]
     Y = ca.vertcat(blocks[0][:, :-1], blocks[1][:, :-1], blocks[2][:, :-1], blocks[3])
@@ -304,28 +311,31 @@ def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m:
         for b, name in enumerate(("q", "dq", "ddq", "u")):
             rows += [4 * n * k + b * n + j for j in range(n)]
             cols += [layout.block(name).start + k * n + j for j in range(n)]
-    P = ca.DM(ca.Sparsity.triplet(4 * n * N, layout.size, rows, cols), 1.0)
+    P = ca.DM(ca.Sparsity.triplet(4 * n * N, size, rows, cols), 1.0)
     u = layout.block("u")
     diag_u = ca.DM(
-        ca.Sparsity.triplet(
-            layout.size, layout.size, list(range(u.start, u.stop)), list(range(u.start, u.stop))
-        ),
+        ca.Sparsity.triplet(size, size, list(range(u.start, u.stop)), list(range(u.start, u.stop))),
         1.0,
     )
     # index bookkeeping: nonzero i of [0, H_cost.nz] (and of [0, H_end.nz]) carries the value i
     B_idx = ca.DM(H_cost.sparsity(), ca.DM(range(1, 1 + H_cost.nnz())))
     C_idx = ca.mtimes([P.T, ca.diagcat(*ca.horzsplit(B_idx, 4 * n)), P])
-    E_idx, H_end = ca.DM(layout.size, layout.size), None
+    E_idx, H_end = ca.DM(size, size), None
     if terminal in ("position", "pose"):
         end = _terminal_function(arm, terminal)
         qs, ps = ca.SX.sym("q", n), ca.SX.sym("p", 13)
         lam = ca.SX.sym("lam", end.size1_out(0))
         end_hess = ca.Function("end_hess", [qs, ps, lam], [ca.hessian(ca.dot(lam, end(qs, ps)), qs)[0]])
         last = (K - 1) * n
-        H_end = end_hess(x[last : last + n], p, lam_g[3 * n * N : 3 * n * N + end.size1_out(0)])
-        S_end = ca.DM(ca.Sparsity.triplet(n, layout.size, list(range(n)), list(range(last, last + n))), 1.0)
+        H_end = end_hess(x[last : last + n], p[:13], lam_g[3 * n * N : 3 * n * N + end.size1_out(0)])
+        S_end = ca.DM(ca.Sparsity.triplet(n, size, list(range(n)), list(range(last, last + n))), 1.0)
         E_idx = ca.mtimes([S_end.T, ca.DM(H_end.sparsity(), ca.DM(range(1, 1 + H_end.nnz()))), S_end])
-    sparsity = ca.triu(C_idx + E_idx + diag_u).sparsity()  # the union, upper triangle
+    vias = []  # (index map, Hessian) of each via point's hand rows
+    for hess, z0, p0, g0 in hand_rows:
+        H_z = hess(x[z0 : z0 + n], p[p0 : p0 + hess.size1_in(1)], lam_g[g0 : g0 + hess.size1_in(2)])
+        S_z = ca.DM(ca.Sparsity.triplet(n, size, list(range(n)), list(range(z0, z0 + n))), 1.0)
+        vias.append((ca.mtimes([S_z.T, ca.DM(H_z.sparsity(), ca.DM(range(1, 1 + H_z.nnz()))), S_z]), H_z))
+    sparsity = ca.triu(C_idx + E_idx + diag_u + sum((idx for idx, _ in vias), ca.DM(size, size))).sparsity()
 
     def gather(idx, values):
         index = [int(i) for i in np.asarray(ca.project(ca.triu(idx), sparsity).nonzeros())]
@@ -335,6 +345,8 @@ def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m:
     nz = lam_f * (gather(C_idx, H_cost) + 2.0 * p[0] * h * mask)
     if H_end is not None:
         nz += gather(E_idx, H_end)
+    for idx, H_z in vias:
+        nz += gather(idx, H_z)
     return ca.Function(
         "nlp_hess_l",
         [x, p, lam_f, lam_g],
@@ -344,23 +356,98 @@ def _hessian_of_lagrangian(arm, layout: Layout, interval_hess, terminal: str, m:
     )
 
 
+_TARGET_SIZE = {"q": 0, "position": 3, "pose": 12}  # a via point's target parameters
+
+
+def _via_hand_function(arm, signature: tuple):
+    """Build the hand rows of a via point on its configuration z, and their Hessian.
+
+    SX Functions (z, p_v) → rows and (z, p_v, λ) → ∇²_z(λᵀ rows), p_v = [position (3),
+    vec(R_v) (9) column-major for a pose]; with the rows' bounds, those fixed by the signature
+    (kind, stop, position equality, orientation equality) and None where a tolerance goes
+    (:meth:`HandNLP.via_bounds`): p(z) − p_v = 0 (3) or ‖p(z) − p_v‖² ≤ tol² (1); for a pose
+    vee(M − Mᵀ)/2 = 0 (3) and tr M ≥ 0 (1), or tr M ≥ 1 + 2 cos(rot_tol) (1), M = R_vᵀ R(z).
+    """
+    import casadi as ca
+
+    kind, _, pos_eq, rot_eq = signature
+    z, pv = ca.SX.sym("z", arm.n), ca.SX.sym("pv", _TARGET_SIZE[kind])
+    T = arm.fk_symbolic(z)
+    d = T[:3, 3] - pv[:3]
+    lo: list[float | None]
+    hi: list[float | None]
+    if pos_eq:
+        rows, lo, hi = [d], [0.0] * 3, [0.0] * 3
+    else:
+        rows, lo, hi = [ca.sumsqr(d)], [-np.inf], [None]
+    if kind == "pose":
+        M = ca.mtimes(ca.reshape(pv[3:12], 3, 3).T, T[:3, :3])
+        if rot_eq:
+            rows += [0.5 * ca.vertcat(M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]), ca.trace(M)]
+            lo, hi = lo + [0.0] * 4, hi + [0.0] * 3 + [np.inf]
+        else:
+            rows.append(ca.trace(M))
+            lo, hi = lo + [None], hi + [np.inf]
+    g = ca.vertcat(*rows)
+    lam = ca.SX.sym("lam", g.numel())
+    fn = ca.Function("via_hand", [z, pv], [g])
+    hess = ca.Function("via_hand_hess", [z, pv, lam], [ca.hessian(ca.dot(lam, g), z)[0]])
+    return fn, hess, lo, hi
+
+
+def _via_states(Q, V, A, U, s, sel, h: float, N: int):
+    """Return q(s), q'(s), q''(s) (n,) of the cubic at normalized time s on the interval selected by sel.
+
+    sel (N,) is the one-hot parameter of that interval; τ_k = s − k h for every k (only the
+    selected term counts): linear in the knot variables (:func:`planner.trajopt.via.weights`).
+    """
+    tau = s - h * np.arange(N)
+    c1, c2, c3 = sel * tau, sel * tau**2 / 2, sel * tau**3 / 6
+    Q0, V0, A0 = Q[:, :-1], V[:, :-1], A[:, :-1]
+    q = Q0 @ sel + V0 @ c1 + A0 @ c2 + U @ c3
+    qd = V0 @ sel + A0 @ c1 + U @ c2
+    qdd = A0 @ sel + U @ c1
+    return q, qd, qdd
+
+
 class HandNLP:
-    """An IPOPT solver for one (arm, K, cost, terminal), with its (f, g) oracle."""
+    """An IPOPT solver for one (arm, K, cost, terminal, via points), with its (f, g) oracle.
+
+    Via points (``vias``: their :meth:`planner.trajopt.via.Via.signature`) add rows after the
+    others, each with the parameters [s, one-hot interval (K − 1), target] after the 13 of
+    :meth:`parameters`: a configuration q_v − tol ≤ q(s) ≤ q_v + tol (linear), a hand point
+    z − q(s) = 0 with the hand rows on its own variable z (n, after the transcription's
+    variables: its Hessian is one n × n block whatever s), a stop q'(s) = q''(s) = 0.
+    """
 
     def __init__(
-        self, arm, layout: Layout, cost: str, terminal: str, *, hull: bool = False, velocity: bool = False
+        self,
+        arm,
+        layout: Layout,
+        cost: str,
+        terminal: str,
+        *,
+        hull: bool = False,
+        velocity: bool = False,
+        vias: tuple = (),
     ):
         import casadi as ca
 
         n, K, N, h = layout.n, layout.knots, layout.intervals, layout.h
         self.layout, self.cost, self.terminal = layout, cost, terminal
+        self.vias = tuple(tuple(v) for v in vias)
+        hand = [v for v in self.vias if v[0] != "q"]
+        self.size = layout.size + n * len(hand)
+        self.n_p = 13 + sum(1 + N + _TARGET_SIZE[v[0]] for v in self.vias)
         # MX: the hand terms stay calls of SX functions. One of the two classes, never a mix:
         # a union type would make every Q ± V a mixed MX/SX operation, which casadi's stubs reject.
         sym: Any = ca.MX if cost == "hand" else ca.SX
         Q, V, A = (sym.sym(name, n, K) for name in ("Q", "V", "A"))
         U = sym.sym("U", n, N)
-        p = sym.sym("p", 13)
+        Z = sym.sym("Z", n, len(hand))
+        p = sym.sym("p", self.n_p)
         w = p[0]
+
         g = [
             Q[:, 1:] - (Q[:, :-1] + h * V[:, :-1] + h**2 / 2 * A[:, :-1] + h**3 / 6 * U),
             V[:, 1:] - (V[:, :-1] + h * A[:, :-1] + h**2 / 2 * U),
@@ -369,7 +456,7 @@ class HandNLP:
         lbg, ubg = [np.zeros(3 * n * N)], [np.zeros(3 * n * N)]
         if terminal in ("position", "pose"):
             end = _terminal_function(arm, terminal)
-            g.append(end(Q[:, -1], p))
+            g.append(end(Q[:, -1], p[:13]))
             lbg.append(np.zeros(end.size1_out(0)))
             ubg.append(np.zeros(3) if terminal == "position" else np.r_[np.zeros(6), np.inf])
         self._hull = None
@@ -398,8 +485,9 @@ class HandNLP:
             lbg.append(np.full(n * N, -np.inf))
             ubg.append(np.full(n * N, np.inf))
             self._velocity = slice(start, start + n * N)
+        hand_rows = self._add_vias(arm, (Q, V, A, U, Z, p), g, lbg, ubg)
         f = h * ca.sumsqr(U)
-        x = ca.veccat(Q, V, A, U)
+        x = ca.veccat(Q, V, A, U, Z)
         G = ca.veccat(*g)
         options = dict(_IPOPT)
         self.libraries: list[str] = []  # the compiled libraries the functions call
@@ -421,7 +509,9 @@ class HandNLP:
             self.libraries = [] if compiled is None else [compiled[1]]
             f_solver = ca.sum2(_mapped(cost_fn, N)(Y, h)) + w * f
             f = J_hand + w * f
-            self.hess_lag = _hessian_of_lagrangian(arm, layout, hess_fn, terminal, G.shape[0])
+            self.hess_lag = _hessian_of_lagrangian(
+                arm, layout, hess_fn, terminal, G.shape[0], size=self.size, n_p=self.n_p, hand_rows=hand_rows
+            )
             options["hess_lag"] = self.hess_lag
         else:
             f_solver, self.derivatives = f, "interpreted"
@@ -432,6 +522,120 @@ class HandNLP:
         self.solver = _nlpsol(self._problem, options)
         self._warm_solver: Any = None
         self.origin = "built"  # or "disk": loaded from the cache folder (hand_nlp)
+
+    def _add_vias(self, arm, symbols, g: list, lbg: list, ubg: list) -> list:
+        """Append the via rows to g (and their default bounds); return the hand rows' Hessian data.
+
+        Records ``self._via``: per via point, its rows by part, [(part, slice)] with parts
+        "q" (the configuration), "couple" (z − q(s)), "hand" (the hand rows) and "stop"
+        (q'(s), q''(s)); and ``self._via_tol``: per via point, the hand rows whose bound its
+        tolerances set, (row, lower). Returns [(Hessian function, z offset, p offset, g offset)].
+        """
+        import casadi as ca
+
+        Q, V, A, U, Z, p = symbols
+        n, N, h = self.layout.n, self.layout.intervals, self.layout.h
+        self._via: list[list[tuple[str, slice]]] = []
+        self._via_tol: list[list[tuple[int, bool]]] = []
+        hand_rows, offset, iz = [], 13, 0
+
+        def add(rows, lo, hi) -> slice:
+            start = sum(b.size for b in lbg)
+            g.append(rows)
+            lbg.append(np.asarray(lo, dtype=float))
+            ubg.append(np.asarray(hi, dtype=float))
+            return slice(start, start + len(lo))
+
+        for signature in self.vias:
+            kind, stop = signature[0], signature[1]
+            s, sel = p[offset], p[offset + 1 : offset + 1 + N]
+            q, qd, qdd = _via_states(Q, V, A, U, s, sel, h, N)
+            parts, tol_rows = [], []
+            if kind == "q":
+                parts.append(("q", add(q, [-np.inf] * n, [np.inf] * n)))
+            else:
+                z = Z[:, iz]
+                parts.append(("couple", add(z - q, [0.0] * n, [0.0] * n)))
+                fn, hess, lo, hi = _via_hand_function(arm, signature)
+                pv = p[offset + 1 + N : offset + 1 + N + _TARGET_SIZE[kind]]
+                low = [-np.inf if v is None else v for v in lo]
+                high = [np.inf if v is None else v for v in hi]
+                part = add(fn(z, pv), low, high)
+                parts.append(("hand", part))
+                tol_rows = [(i, lo[i] is None) for i in range(len(lo)) if lo[i] is None or hi[i] is None]
+                hand_rows.append((hess, self.layout.size + n * iz, offset + 1 + N, part.start))
+                iz += 1
+            if stop:
+                parts.append(("stop", add(ca.vertcat(qd, qdd), [0.0] * (2 * n), [0.0] * (2 * n))))
+            self._via.append(parts)
+            self._via_tol.append(tol_rows)
+            offset += 1 + N + _TARGET_SIZE[kind]
+        return hand_rows
+
+    def via_parameters(self, vias, s) -> np.ndarray:
+        """Return the via part of p: per via point [s, one-hot interval (K − 1), target].
+
+        ``vias``: the :class:`~planner.trajopt.via.Via` points of the signatures this NLP was
+        built for, ``s`` (m,) their normalized times.
+        """
+        N = self.layout.intervals
+        out: list = []
+        for v, si in zip(vias, s, strict=True):
+            k, _ = locate(float(si), N)
+            sel = np.zeros(N)
+            sel[k] = 1.0
+            if v.kind == "pose":
+                target = np.r_[v.value[:3, 3], v.value[:3, :3].ravel(order="F")]
+            else:
+                target = v.value if v.kind == "position" else np.zeros(0)
+            out += [[float(si)], sel, target]
+        return np.concatenate(out) if out else np.zeros(0)
+
+    def via_bounds(self, vias) -> tuple[np.ndarray, np.ndarray]:
+        """Return the bounds (lo, hi) of the via rows, in their order, from the via points.
+
+        A configuration within ± tol, a hand position within tol (‖d‖² ≤ tol²), an orientation
+        within rot_tol (tr M ≥ 1 + 2 cos rot_tol); the other rows as built (0, tr M ≥ 0).
+        """
+        lo, hi = [], []
+        for v, parts, tol_rows in zip(vias, self._via, self._via_tol, strict=True):
+            for part, rows in parts:
+                a, b = self.lbg[rows].copy(), self.ubg[rows].copy()
+                if part == "q":
+                    a, b = v.value - v.tol, v.value + v.tol
+                elif part == "hand":
+                    for i, lower in tol_rows:
+                        if lower:
+                            a[i] = 1.0 + 2.0 * np.cos(v.rot_tol)
+                        else:
+                            b[i] = v.tol**2
+                lo.append(a)
+                hi.append(b)
+        return (np.concatenate(lo), np.concatenate(hi)) if lo else (np.zeros(0), np.zeros(0))
+
+    def via_gradient(self, x: np.ndarray, lam_g: np.ndarray, s) -> np.ndarray:
+        """Return ∂V/∂s (m,) at the optimum x with multipliers λ_g (envelope theorem, normalized).
+
+        Per via point: λ_qᵀ q'(s) for a configuration, −λ_zᵀ q'(s) for a hand point (its rows
+        z − q(s)), λ_q'ᵀ q''(s) + λ_q''ᵀ q⃛(s) for a stop: the rows' derivatives in s.
+        """
+        n, N = self.layout.n, self.layout.intervals
+        Q, V, A, U = self.layout.split(x)
+        lam_g = np.asarray(lam_g, dtype=float).ravel()
+        grad = np.zeros(len(self._via))
+        for i, (parts, si) in enumerate(zip(self._via, s, strict=True)):
+            k, tau = locate(float(si), N)
+            state = np.array([Q[k], V[k], A[k], U[k]])
+            rate = [weights(tau, r) @ state for r in (1, 2, 3)]
+            for part, rows in parts:
+                lam = lam_g[rows]
+                if part == "q":
+                    grad[i] += lam @ rate[0]
+                elif part == "couple":
+                    grad[i] -= lam @ rate[0]
+                elif part == "stop":
+                    grad[i] += lam[:n] @ rate[1] + lam[n:] @ rate[2]
+        return grad
 
     def _warm(self):
         """Return the IPOPT solver with the warm-start options (built at first use; unpacked with a copy)."""
@@ -473,6 +677,11 @@ class HandNLP:
             "derivatives": self.derivatives,
             "libraries": [[path, file_digest(path)] for path in self.libraries],
             **rows,
+            "vias": [list(v) for v in self.vias],
+            "via_rows": [[[part, r.start, r.stop] for part, r in parts] for parts in self._via],
+            "via_tol": [[[i, lower] for i, lower in rows] for rows in self._via_tol],
+            "size": self.size,
+            "n_p": self.n_p,
         }
 
     @classmethod
@@ -498,6 +707,12 @@ class HandNLP:
         self._velocity = None if velocity is None else slice(*velocity)
         self.derivatives = manifest["derivatives"]
         self.libraries = [path for path, _ in manifest["libraries"]]
+        self.vias = tuple(tuple(v) for v in manifest["vias"])
+        self._via = [
+            [(str(part), slice(int(a), int(b))) for part, a, b in parts] for parts in manifest["via_rows"]
+        ]
+        self._via_tol = [[(int(i), bool(lower)) for i, lower in rows] for rows in manifest["via_tol"]]
+        self.size, self.n_p = int(manifest["size"]), int(manifest["n_p"])
         self._problem, self._options = None, None
         self._warm_solver = stream.unpack()  # shares all but its options with the solver: ~free
         self.origin = "disk"
@@ -512,17 +727,19 @@ class HandNLP:
             pos, R = (target, R) if target.shape == (3,) else (target[:3, 3], target[:3, :3])
         return np.concatenate([[joint_weight], pos, R.ravel(order="F")])
 
-    def constraint_bounds(self, hull=None, velocity=None) -> tuple[np.ndarray, np.ndarray]:
+    def constraint_bounds(self, hull=None, velocity=None, via=None) -> tuple[np.ndarray, np.ndarray]:
         """Return the bounds (lbg, ubg) of the constraint rows.
 
         (lbg, ubg): the constraint rows' bounds, the Bézier-point rows' from ``hull`` =
         (lo, hi), each (2, K − 1, n) (:func:`planner.trajopt.transcription.bezier_bounds`;
         default: the arm's limits), the velocity midpoint rows' from ``velocity`` = (lo, hi),
         each (K − 1, n) (:func:`planner.trajopt.transcription.velocity_midpoints`; default:
-        none).
+        none), the via rows' from ``via`` = (lo, hi) of :meth:`via_bounds` (default: a
+        configuration free, the others as built).
         """
         lbg, ubg = self.lbg.copy(), self.ubg.copy()
-        for rows, given in ((self._hull, hull), (self._velocity, velocity)):
+        rows_via = None if not self._via else slice(self._via[0][0][1].start, self.lbg.size)
+        for rows, given in ((self._hull, hull), (self._velocity, velocity), (rows_via, via)):
             if rows is not None and given is not None:
                 lbg[rows], ubg[rows] = np.ravel(given[0]), np.ravel(given[1])
         return lbg, ubg
@@ -533,14 +750,16 @@ class HandNLP:
             return np.zeros((self.layout.intervals, self.layout.n))
         return np.asarray(lam_g, dtype=float).ravel()[self._velocity].reshape(-1, self.layout.n)
 
-    def evaluate(self, x: np.ndarray, p: np.ndarray, *, hull=None, velocity=None) -> tuple[float, float]:
+    def evaluate(
+        self, x: np.ndarray, p: np.ndarray, *, hull=None, velocity=None, via=None
+    ) -> tuple[float, float]:
         """Return (objective, worst constraint violation) at x.
 
-        ``hull``, ``velocity``: :meth:`constraint_bounds`.
+        ``hull``, ``velocity``, ``via``: :meth:`constraint_bounds`.
         """
         f, g = self.oracle(x, p)
         g = np.asarray(g).ravel()
-        lbg, ubg = self.constraint_bounds(hull, velocity)
+        lbg, ubg = self.constraint_bounds(hull, velocity, via)
         viol = np.max(np.maximum(lbg - g, g - ubg), initial=0.0)
         return float(f), float(viol)
 
@@ -553,6 +772,7 @@ class HandNLP:
         *,
         hull=None,
         velocity=None,
+        via=None,
         multipliers=None,
     ):
         """Solve from x0.
@@ -560,7 +780,8 @@ class HandNLP:
         Returns (x within [lb, ub], bound multipliers (size,), record); the record's
         ``constraint_multipliers`` are λ_g, its ``midpoint_multipliers`` (K − 1, n) those of
         the velocity midpoint rows. ``hull``, ``velocity``: the Bézier-point and velocity
-        midpoint rows' bounds (:meth:`constraint_bounds`). With ``multipliers`` = (λ_x, λ_g) of a nearby
+        midpoint rows' bounds, ``via`` the via rows' (:meth:`constraint_bounds`). With
+        ``multipliers`` = (λ_x, λ_g) of a nearby
         solve (a seed's), IPOPT starts from them too (``warm_start_init_point``, barrier
         parameter μ₀ = 10⁻⁶ instead of 0.1: the seed is near the central path's end, and
         4 iterations instead of 6 suffice for a 1 cm moved target). Raises
@@ -568,7 +789,7 @@ class HandNLP:
         the SIGINT handler's exception (KeyboardInterrupt) when Ctrl-C stopped the solve.
         """
         start = time.perf_counter()
-        lbg, ubg = self.constraint_bounds(hull, velocity)
+        lbg, ubg = self.constraint_bounds(hull, velocity, via)
         args = dict(x0=np.clip(x0, lb, ub), p=p, lbx=lb, ubx=ub, lbg=lbg, ubg=ubg)
         solver = self.solver
         if multipliers is not None:
@@ -593,7 +814,7 @@ class HandNLP:
         # onto the variable bounds: after an acceptable-level stop IPOPT returned fixed
         # variables (q0, the rest conditions) 5e-12 off their values
         x = np.clip(x, lb, ub)
-        _, viol = self.evaluate(x, p, hull=hull, velocity=velocity)
+        _, viol = self.evaluate(x, p, hull=hull, velocity=velocity, via=via)
         if status not in _SUCCESS or viol > 1e-6 or bound_viol > 1e-6:
             raise NotConverged(
                 f"IPOPT did not converge ({status}, {stats['iter_count']} iterations, constraint "
@@ -634,11 +855,14 @@ def _arm_record(arm) -> list:
     return [arm.name, arm.n, joints, arm.tip_placement.tolist(), arm.lower.tolist(), arm.upper.tolist()]
 
 
-def nlp_key(arm, layout: Layout, cost: str, terminal: str, *, hull: bool, velocity: bool) -> tuple[str, str]:
+def nlp_key(
+    arm, layout: Layout, cost: str, terminal: str, *, hull: bool, velocity: bool, vias: tuple = ()
+) -> tuple[str, str]:
     """Return (key, derivatives): the cache key of an NLP and the derivatives it is built with.
 
     The key is the SHA-256 of everything the built NLP depends on: the arm (:func:`_arm_record`),
-    the knot count, cost, terminal condition and constraint rows, the IPOPT options (cold and
+    the knot count, cost, terminal condition and constraint rows (with the via points'
+    signatures), the IPOPT options (cold and
     warm), the derivatives (``"compiled"`` when compiling is enabled and a C compiler is
     found, else ``"interpreted"``) and their compiler flags, CasADi's version, the SHA-256 of
     the sources that build it (:data:`_SOURCES`) and the file format.
@@ -659,6 +883,7 @@ def nlp_key(arm, layout: Layout, cost: str, terminal: str, *, hull: bool, veloci
         "terminal": terminal,
         "hull": hull,
         "velocity": velocity,
+        "vias": [list(v) for v in vias],
         "ipopt": sorted((k, repr(v)) for k, v in _IPOPT.items()),
         "warm": sorted((k, repr(v)) for k, v in _WARM.items()),
         "derivatives": derivatives,
@@ -748,13 +973,21 @@ def _evict(folder: str) -> None:
 
 
 def hand_nlp(
-    arm, layout: Layout, cost: str, terminal: str, *, hull: bool = False, velocity: bool = False
+    arm,
+    layout: Layout,
+    cost: str,
+    terminal: str,
+    *,
+    hull: bool = False,
+    velocity: bool = False,
+    vias: tuple = (),
 ) -> tuple[HandNLP, float]:
     """Return the cached solver and the time spent building or loading it now.
 
-    The cached solver for (arm, K, cost, terminal, hull, velocity), and the time [s] spent
-    building it now (0 when already in this process). ``hull`` adds the interval
-    Bézier-point limit rows, ``velocity`` the velocity midpoint rows.
+    The cached solver for (arm, K, cost, terminal, hull, velocity, vias), and the time [s]
+    spent building it now (0 when already in this process). ``hull`` adds the interval
+    Bézier-point limit rows, ``velocity`` the velocity midpoint rows, ``vias`` the rows of
+    via points of these signatures (:class:`HandNLP`).
 
     Across processes, the built NLP is kept in the cache folder of :mod:`planner._native`
     (under :func:`nlp_key`; with the same checks as its compiled libraries, at most
@@ -764,7 +997,8 @@ def hand_nlp(
     (interpreted derivatives: nothing is compiled) the NLP is kept too, under its own key.
     """
     per_arm = _CACHE.setdefault(arm, {})
-    key = (layout.knots, cost, terminal, hull, velocity)
+    vias = tuple(tuple(v) for v in vias)
+    key = (layout.knots, cost, terminal, hull, velocity, vias)
     if key in per_arm:
         return per_arm[key], 0.0
     start = time.perf_counter()
@@ -772,10 +1006,10 @@ def hand_nlp(
     usable = cache_problem(folder) is None
     nlp = None
     if usable:
-        digest, derivatives = nlp_key(arm, layout, cost, terminal, hull=hull, velocity=velocity)
+        digest, derivatives = nlp_key(arm, layout, cost, terminal, hull=hull, velocity=velocity, vias=vias)
         nlp = _load(folder, digest, layout, cost, terminal)
     if nlp is None:
-        nlp = HandNLP(arm, layout, cost, terminal, hull=hull, velocity=velocity)
+        nlp = HandNLP(arm, layout, cost, terminal, hull=hull, velocity=velocity, vias=vias)
         if usable and nlp.derivatives == derivatives:
             _store(folder, digest, nlp)
     per_arm[key] = nlp

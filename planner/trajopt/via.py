@@ -1,0 +1,406 @@
+"""Via points of a minimum-jerk motion: configurations or hand poses it passes through.
+
+A via point is a configuration q_v (n,), a hand position p_v (3,) or a hand pose T_v (4, 4),
+reached at a time t_v ∈ (0, T) that is given or free (optimized), within a tolerance:
+
+    |q_j(t_v) − q_v,j| ≤ tol                 configuration, every joint j [rad]
+    ‖p(q(t_v)) − p_v‖ ≤ tol                  hand position [m]
+    ∠(R_vᵀ R(q(t_v))) ≤ rot_tol              hand orientation [rad] (a pose), as
+                                             tr(R_vᵀ R) ≥ 1 + 2 cos(rot_tol)
+
+A tolerance of 0 is an equality (the orientation then as vee(R_vᵀR − RᵀR_v)/2 = 0 with
+tr(R_vᵀR) ≥ 0, as :mod:`planner.trajopt.nlp` writes a pose target). ``stop=True`` also holds
+the arm at rest there: q̇(t_v) = q̈(t_v) = 0.
+
+On the uniform knot grid of :mod:`planner.trajopt.transcription` (s = t / T, K knots,
+h_s = 1 / (K − 1)) a via at s_v lies on interval k = ⌊s_v / h_s⌋ (the last one for s_v near 1),
+at τ = s_v − k h_s, where the cubic is exact and linear in the knot variables:
+
+    q(s_v)   = q_k + τ q'_k + τ²/2 q''_k + τ³/6 u_k
+    q'(s_v)  = q'_k + τ q''_k + τ²/2 u_k
+    q''(s_v) = q''_k + τ u_k                                     (:func:`weights`)
+
+So a via at a given time is a constraint on the cubic at that exact time, not a knot: the
+grid stays uniform and the result keeps its C² piecewise cubic
+(:class:`~planner.polynomial.KnotStates`). Configuration and rest rows are linear (the QP
+of :mod:`planner.trajopt.qp`, or linear rows of IPOPT); hand rows are nonlinear, on a
+configuration variable z_v = q(s_v) of the NLP (:mod:`planner.trajopt.nlp`).
+
+Free times, by a nested search over the via times. The optimal normalized cost V(s) of the
+motion with the via times s fixed is differentiable in s (envelope theorem, L = f + λᵀg):
+
+    ∂V/∂s_v = Σ_j λ⁰_vj q'_j(s_v) + λ¹_vj q''_j(s_v) + λ²_vj q'''_j(s_v)
+
+with λ⁰, λ¹, λ² the multipliers of the via's rows on q(s_v), q'(s_v), q''(s_v) (the
+derivative of each row in s is the next derivative of the cubic), so every solve gives V
+and its exact gradient. The search (:func:`search`) runs BFGS on unconstrained variables
+that keep the order of the list and a gap of :data:`MIN_GAP` (softmax weights of the gaps
+between given times), and converges in a few solves. Measured against the alternatives
+(benchmarks/trajopt.md, "Via points"): the time as a variable of one NLP makes even the joint
+cost nonconvex (the times multiply the knot states) and breaks the uniform grid; a
+derivative-free search needs several times the solves of the gradient search.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner._checks import (
+    MAX_DURATION,
+    MAX_LENGTH,
+    MAX_MAGNITUDE,
+    as_pose,
+    as_vector,
+    check_flag,
+    check_number,
+    check_positive,
+    show,
+)
+from planner.errors import InvalidInput, NotConverged, SolverError
+
+__all__ = ["MAX_VIAS", "MIN_GAP", "VIA_SLACK", "Via", "checked_vias", "locate", "search", "weights"]
+
+#: Most via points of one motion (each adds rows, and its kind and tolerance form a new NLP).
+MAX_VIAS = 32
+
+#: [rad, m, rad/s, rad/s²] How far beyond its tolerance a returned via may be: the solvers meet
+#: equality rows to ≲ 1e-9 (IPOPT's tolerance), far inside this; beyond it the solve is refused.
+VIA_SLACK = 1e-6
+
+#: Smallest normalized gap (t_{v+1} − t_v) / T the free-time search keeps between successive
+#: via points, and between a free via point and the ends.
+MIN_GAP = 1e-3
+
+_KINDS = ("q", "position", "pose")
+
+
+@dataclass(frozen=True, eq=False)
+class Via:
+    """A point the motion passes through (module docstring for the constraint).
+
+    Build it with :meth:`joint` or :meth:`hand`; :func:`planner.trajopt.min_jerk` checks it
+    against the arm and the duration.
+
+    Attributes
+    ----------
+    kind : str
+        ``"q"`` (a configuration), ``"position"`` or ``"pose"`` (of the hand).
+    value : ndarray
+        q_v (n,) [rad], p_v (3,) [m] or T_v (4, 4), read-only.
+    t : float or None
+        The time [s], in (0, T); None: free, optimized by :func:`planner.trajopt.min_jerk`.
+    tol : float
+        Joint tolerance [rad] (every joint) or position tolerance [m], ≥ 0.
+    rot_tol : float
+        Orientation tolerance [rad] of a pose, in [0, π); 0 for the other kinds.
+    stop : bool
+        At rest there (q̇ = q̈ = 0).
+    """
+
+    kind: str
+    value: np.ndarray
+    t: float | None = None
+    tol: float = 0.0
+    rot_tol: float = 0.0
+    stop: bool = False
+
+    def __post_init__(self) -> None:
+        """Check every field (InvalidInput otherwise) and freeze the value."""
+        if not (isinstance(self.kind, str) and self.kind in _KINDS):
+            raise InvalidInput(f"Via.kind must be one of {list(_KINDS)}, got {show(self.kind)}")
+        if self.kind == "q":
+            value = np.asarray(self.value, dtype=float) if _numeric(self.value) else self.value
+            value = as_vector(value, int(np.size(value)), "via configuration [rad]", bound=MAX_MAGNITUDE)
+            if value.size < 1:
+                raise InvalidInput("via configuration [rad]: expected at least one joint")
+        elif self.kind == "position":
+            value = as_vector(self.value, 3, "via hand position [m]", bound=MAX_LENGTH)
+        else:
+            value = as_pose(self.value, "via hand pose", bound=MAX_LENGTH)
+        value = np.array(value, dtype=float)
+        value.setflags(write=False)
+        object.__setattr__(self, "value", value)
+        if self.t is not None:
+            object.__setattr__(self, "t", check_positive(self.t, "via time t [s]", max=MAX_DURATION))
+        unit = "[rad]" if self.kind == "q" else "[m]"
+        object.__setattr__(self, "tol", check_number(self.tol, f"via tol {unit}", min=0.0, max=MAX_LENGTH))
+        rot = check_number(self.rot_tol, "via rot_tol [rad]", min=0.0, max=np.pi)
+        if rot >= np.pi:
+            raise InvalidInput(f"via rot_tol [rad] must be < π (π leaves the orientation free), got {rot:g}")
+        if rot > 0 and self.kind != "pose":
+            raise InvalidInput("via rot_tol [rad] applies to a hand pose only (a (4, 4) target)")
+        object.__setattr__(self, "rot_tol", rot)
+        object.__setattr__(self, "stop", check_flag(self.stop, "via stop"))
+
+    @classmethod
+    def joint(cls, q, *, t: float | None = None, tol: float = 0.0, stop: bool = False) -> Via:
+        """Return a configuration via point: |q_j(t) − q_j| ≤ tol [rad] for every joint j."""
+        return cls("q", q, t, tol, 0.0, stop)
+
+    @classmethod
+    def hand(
+        cls, target, *, t: float | None = None, tol: float = 0.0, rot_tol: float = 0.0, stop: bool = False
+    ) -> Via:
+        """Return a hand via point: a position (3,) [m] within ``tol`` [m], or a pose (4, 4).
+
+        A pose also within ``rot_tol`` [rad] in orientation.
+        """
+        shape = np.shape(target) if _numeric(target) else None
+        kind = "pose" if shape == (4, 4) else "position"
+        return cls(kind, target, t, tol, rot_tol, stop)
+
+    @property
+    def hand_kind(self) -> bool:
+        """Whether the via constrains the hand (nonlinear rows), not the configuration."""
+        return self.kind != "q"
+
+    def signature(self) -> tuple:
+        """Return what the NLP's rows depend on: (kind, stop, position equality, orientation equality)."""
+        return (self.kind, self.stop, self.tol == 0.0, self.rot_tol == 0.0)
+
+    def describe(self) -> str:
+        """One line naming the via point (for messages)."""
+        what = {"q": "configuration", "position": "hand position", "pose": "hand pose"}[self.kind]
+        when = "free time" if self.t is None else f"t = {self.t:g} s"
+        return f"{what} via point ({when})"
+
+
+def _numeric(value) -> bool:
+    """Whether ``value`` is a numeric array-like (not a string, mapping or object)."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        return False
+    return arr.dtype.kind in "biuf"
+
+
+def checked_vias(via, arm, duration: float) -> tuple[Via, ...]:
+    """Check the via points of a motion of ``arm`` over [0, ``duration``] (InvalidInput otherwise).
+
+    ``via``: None, or a list of at most :data:`MAX_VIAS` :class:`Via`, in the order the motion
+    passes them. A configuration has n joints and lies within the limits (10⁻⁹ rad); given
+    times lie in (0, T), at least :data:`MIN_GAP` T from the ends and from each other, and
+    increase along the list (a free via point takes a time between its neighbours').
+    """
+    if via is None:
+        return ()
+    if isinstance(via, Via) or not isinstance(via, Sequence) or isinstance(via, str):
+        raise InvalidInput(f"via must be a list of planner.trajopt.Via, got {show(via)}")
+    if len(via) > MAX_VIAS:
+        raise InvalidInput(f"via: at most {MAX_VIAS} via points, got {len(via)}")
+    out, last = [], 0.0
+    for i, v in enumerate(via):
+        if not isinstance(v, Via):
+            raise InvalidInput(f"via[{i}] must be a planner.trajopt.Via, got {show(v)}")
+        if v.kind == "q":
+            if v.value.shape != (arm.n,):
+                raise InvalidInput(f"via[{i}]: a configuration of {arm.n} joints, got shape {v.value.shape}")
+            if not arm.within_limits(v.value, tol=1e-9):
+                raise InvalidInput(f"via[{i}]: the configuration is outside the joint limits of {arm.name}")
+        if v.t is not None:
+            s = v.t / duration
+            if not (MIN_GAP <= s - last and s <= 1.0 - MIN_GAP):
+                raise InvalidInput(
+                    f"via[{i}]: time t = {v.t:g} s must lie in (0, T = {duration:g} s), after the "
+                    f"previous given time and at least {MIN_GAP:g} T from it and from the ends"
+                )
+            last = s
+        out.append(v)
+    free_runs = _free_gaps(out, duration)
+    if free_runs:
+        raise InvalidInput(free_runs)
+    return tuple(out)
+
+
+def _free_gaps(vias: list[Via], duration: float) -> str:
+    """Return a message when free via points cannot fit between their given neighbours, else ''."""
+    times = [0.0] + [np.nan if v.t is None else v.t / duration for v in vias] + [1.0]
+    last, count = 0.0, 0
+    for s in times[1:]:
+        if np.isnan(s):
+            count += 1
+            continue
+        if s - last < (count + 1) * MIN_GAP:
+            return f"via: {count} free via points do not fit between the given times {last:g} T and {s:g} T"
+        last, count = s, 0
+    return ""
+
+
+def locate(s: float, intervals: int) -> tuple[int, float]:
+    """Return (k, τ): the interval k of normalized time s ∈ [0, 1] and τ = s − k h_s.
+
+    h_s = 1 / N for N = ``intervals``; k = ⌊s N⌋, the last interval for s = 1.
+    """
+    k = min(int(np.floor(s * intervals)), intervals - 1)
+    return k, s - k / intervals
+
+
+def weights(tau: float, order: int) -> np.ndarray:
+    """Return the weights (4,) of (q_k, q'_k, q''_k, u_k) in the derivative ``order`` of the cubic at τ.
+
+    order 0: (1, τ, τ²/2, τ³/6); 1: (0, 1, τ, τ²/2); 2: (0, 0, 1, τ); 3: (0, 0, 0, 1).
+    """
+    full = np.array([1.0, tau, tau**2 / 2.0, tau**3 / 6.0])
+    out = np.zeros(4)
+    out[order:] = full[: 4 - order]
+    return out
+
+
+def spread_times(vias: Sequence[Via], points: np.ndarray, duration: float) -> np.ndarray:
+    """Return the normalized times (m,) to start the search from: given ones, free ones spread.
+
+    ``points`` (m + 2, d): the start, every via point and the end in one space (hand positions
+    or configurations). Between two given times (or an end), the free via points are placed
+    in proportion to the chord lengths between successive points (uniformly when they are 0),
+    at least :data:`MIN_GAP` apart.
+    """
+    m = len(vias)
+    times = np.full(m + 2, np.nan)
+    times[0], times[-1] = 0.0, 1.0
+    for i, v in enumerate(vias):
+        if v.t is not None:
+            times[i + 1] = v.t / duration
+    chords = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    anchors = [i for i in range(m + 2) if not np.isnan(times[i])]
+    for a, b in zip(anchors[:-1], anchors[1:], strict=True):
+        if b - a < 2:
+            continue
+        lengths = chords[a:b]
+        share = lengths / lengths.sum() if lengths.sum() > 0 else np.full(b - a, 1.0 / (b - a))
+        share = np.maximum(share, 2 * MIN_GAP)
+        share /= share.sum()
+        times[a + 1 : b] = times[a] + (times[b] - times[a]) * np.cumsum(share)[:-1]
+    return times[1:-1]
+
+
+class _Gaps:
+    """The free via times as unconstrained variables: softmax weights of the gaps between anchors.
+
+    Along the list, a run of r free via points between two anchors A < B (given times, or
+    the ends 0 and 1) has r + 1 gaps g_i = MIN_GAP + c w_i, c = B − A − (r + 1) MIN_GAP,
+    w = softmax(z_0, …, z_{r−1}, 0): every z ∈ R^r keeps the order and the gaps, and the
+    times are s_j = A + Σ_{i≤j} g_i.
+    """
+
+    def __init__(self, s0: np.ndarray, free: np.ndarray):
+        self.s0 = np.asarray(s0, dtype=float)
+        times = np.r_[0.0, self.s0, 1.0]
+        mask = np.r_[False, free, False]
+        self.runs: list[tuple[float, float, np.ndarray]] = []
+        i = 1
+        while i < times.size - 1:
+            if not mask[i]:
+                i += 1
+                continue
+            j = i
+            while mask[j]:
+                j += 1
+            self.runs.append((times[i - 1], times[j], np.arange(i - 1, j - 1)))
+            i = j
+
+    def start(self) -> np.ndarray:
+        """Return z of the start times s0 (their gaps must exceed MIN_GAP)."""
+        out = []
+        for A, B, idx in self.runs:
+            gaps = np.diff(np.r_[A, self.s0[idx], B])
+            w = (gaps - MIN_GAP) / (B - A - gaps.size * MIN_GAP)
+            out.append(np.log(w[:-1]) - np.log(w[-1]))
+        return np.concatenate(out)
+
+    def times(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the times s (m,) of z and their Jacobian ∂s/∂z (m, len(z))."""
+        s = self.s0.copy()
+        J = np.zeros((s.size, z.size))
+        col = 0
+        for A, B, idx in self.runs:
+            r = idx.size
+            e = np.exp(np.r_[z[col : col + r], 0.0] - max(0.0, float(np.max(z[col : col + r]))))
+            w = e / e.sum()
+            c = B - A - (r + 1) * MIN_GAP
+            s[idx] = A + np.cumsum(MIN_GAP + c * w)[:-1]
+            dg = c * (np.diag(w) - np.outer(w, w))[:, :r]  # ∂g_i/∂z_l
+            J[idx, col : col + r] = np.cumsum(dg, axis=0)[:-1]
+            col += r
+        return s, J
+
+
+def search(
+    evaluate: Callable[[np.ndarray], tuple[float, np.ndarray]],
+    s0: np.ndarray,
+    free: np.ndarray,
+    *,
+    step: float = 0.05,
+    xtol: float = 1e-10,
+    max_evaluations: int = 200,
+) -> tuple[np.ndarray, int]:
+    """Minimize V(s) over the free via times: BFGS on the gap variables of :class:`_Gaps`.
+
+    ``evaluate(s)`` returns (V, ∂V/∂s (m,)) at normalized times s (m,) and raises a
+    :class:`~planner.errors.SolverError` where no motion exists; ``s0`` the start (given
+    times at their values, free ones at least MIN_GAP from every neighbour), ``free`` (m,)
+    the mask of free times. A backtracking (Armijo) line search, its first trial moving no
+    time by more than ``step``; a failed solve counts as no decrease. Stops when the accepted
+    step moves every time by less than ``xtol`` (normalized). Returns (s, evaluations).
+
+    Raises
+    ------
+    NotConverged
+        The start cannot be solved, no step decreases V along a descent direction while
+        it is not stationary, or more than ``max_evaluations`` solves.
+    """
+    gaps = _Gaps(s0, free)
+    count = [0]
+
+    def value(z):
+        s, J = gaps.times(z)
+        count[0] += 1
+        if count[0] > max_evaluations:
+            raise NotConverged(
+                f"the free via times did not converge in {max_evaluations} solves",
+                status="via_search",
+                solver="bfgs",
+            )
+        V, g = evaluate(s)
+        return float(V), J.T @ np.asarray(g, dtype=float), s, J
+
+    z = gaps.start()
+    V, g, s, J = value(z)
+    H = None  # inverse Hessian approximation in z
+    while True:
+        d = -g if H is None else -H @ g
+        if g @ d >= 0:  # not a descent direction (a poor update): restart from the gradient
+            H, d = None, -g
+        move = float(np.max(np.abs(J @ d))) if d.size else 0.0
+        if move <= xtol:
+            return s, count[0]
+        alpha = min(1.0, step / move) if H is None else 1.0
+        while True:
+            if alpha * move <= xtol:
+                return s, count[0]
+            try:
+                trial = value(z + alpha * d)
+            except NotConverged as exc:
+                if exc.status == "via_search":
+                    raise
+                trial = None
+            except SolverError:
+                trial = None
+            if trial is not None and trial[0] <= V + 1e-4 * alpha * (g @ d):
+                break
+            alpha *= 0.5
+        V_new, g_new, s_new, J_new = trial
+        dz, dg = alpha * d, g_new - g
+        curvature = float(dz @ dg)
+        if curvature > 1e-12 * float(np.linalg.norm(dz) * np.linalg.norm(dg)):
+            if H is None:
+                H = np.eye(z.size) * curvature / float(dg @ dg)
+            rho = 1.0 / curvature
+            E = np.eye(z.size) - rho * np.outer(dz, dg)
+            H = E @ H @ E.T + rho * np.outer(dz, dz)
+        done = float(np.max(np.abs(s_new - s))) <= xtol
+        z, V, g, s, J = z + dz, V_new, g_new, s_new, J_new
+        if done:
+            return s, count[0]
