@@ -1,9 +1,10 @@
 """Minimum-jerk trajectory optimization and the optimality gap of a trajectory against it.
 
-By a CasADi transcription, active-set QPs and IPOPT.
+By a CasADi transcription, active-set QPs and IPOPT; through via points (:class:`Via`).
 """
 
 from planner.trajopt.gap import optimality_gap
 from planner.trajopt.min_jerk import min_jerk
+from planner.trajopt.via import Via
 
-__all__ = ["min_jerk", "optimality_gap"]
+__all__ = ["Via", "min_jerk", "optimality_gap"]

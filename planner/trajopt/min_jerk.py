@@ -4,10 +4,12 @@
            or  ∫₀ᵀ ‖x⃛‖² dt + w ∫₀ᵀ ‖q⃛‖² dt      (cost="hand", x = p(q) the hand position)
     subject to q(0) = q0, q̇ = q̈ = 0 at t = 0 and t = T,
                q(T) = q_goal, or the hand at the target position / pose,
+               through via points q(t_v) ≈ q_v or the hand at p_v / T_v (given or free t_v),
                lower ≤ q ≤ upper, |q̇| ≤ v_max, |q̈| ≤ a_max, |q⃛| ≤ j_max (when given),
                at every time t ∈ [0, T], not only at the knots.
 
 See :mod:`planner.trajopt.transcription` (triple integrator, exact between knots),
+:mod:`planner.trajopt.via` (via points and the search of free times),
 :mod:`planner.trajopt.qp` (the joint cost as a QP) and :mod:`planner.trajopt.nlp`
 (IPOPT). With inactive bounds the joint optimum is the quintic
 q0 + Δq (10s³ − 15s⁴ + 6s⁵), of cost 720 ‖Δq‖² / T⁵ (Flash & Hogan 1985).
@@ -782,6 +784,22 @@ def min_jerk(
         w [m²/rad²] of the joint regularization of the hand cost (default 1e-4: the
         null-space motion, which the hand does not see, is the smoothest one), in
         [``MIN_WEIGHT``, ``MAX_WEIGHT``].
+    via : list of :class:`~planner.trajopt.Via`, optional
+        Points the motion passes through, in order (at most ``via.MAX_VIAS``): a
+        configuration (n,) within ``tol`` [rad] per joint, a hand position (3,) within
+        ``tol`` [m], or a hand pose (4, 4) also within ``rot_tol`` [rad]; at a given time
+        t ∈ (0, T) or a free one; with ``stop``, at rest there (:mod:`planner.trajopt.via`;
+        put a stop on a knot, t = k T / (K − 1), for the accuracy of the rest of the motion).
+        A via at t constrains the exact cubic at t (not the nearest knot). Free times are
+        optimized by a nested search over solves at fixed times, each giving the cost's
+        exact gradient in the times from the via rows' multipliers. Configurations go into
+        the joint QP; hand points make the default solver IPOPT (also for the joint cost),
+        started from the joint QP through numeric-IK configurations of them. The result's
+        ``info["via"]`` lists per via point its time t [s], ``free``, ``error`` (max_j |Δq_j|
+        [rad] or the hand's distance [m]), ``rot_error`` [rad] (a pose), ``speed`` and
+        ``acceleration`` (a stop), all on the exact cubic, and ``info["via_solves"]`` the
+        solves of the time search (1 when every time is given); a via missed by more than
+        ``via.VIA_SLACK`` beyond its tolerance raises NotConverged (status "via_missed").
     dt : float, optional
         Return samples every ≈ dt [s] of the exact piecewise cubic (T/round(T/dt)); dt in
         [``MIN_DT``, ``MAX_DT``] and T / dt + 1 ≤ ``MAX_SAMPLES``, checked before the solve.
@@ -823,7 +841,8 @@ def min_jerk(
         Every argument is validated (:mod:`planner._checks`) before any allocation or
         solve: bad shapes, types or values, numbers out of their documented ranges, q0 or
         q_goal out of limits, both or neither of target / q_goal, a hand cost with a QP
-        solver, a seed that is not a Trajectory of n joints.
+        solver, a seed that is not a Trajectory of n joints; via points of another arm,
+        outside the limits or (0, T), out of order, or of the hand with a QP solver.
     Unreachable
         No in-limit configuration reaches the target (from the IK seed).
     InfeasibleProblem

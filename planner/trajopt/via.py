@@ -10,7 +10,11 @@ reached at a time t_v ∈ (0, T) that is given or free (optimized), within a tol
 
 A tolerance of 0 is an equality (the orientation then as vee(R_vᵀR − RᵀR_v)/2 = 0 with
 tr(R_vᵀR) ≥ 0, as :mod:`planner.trajopt.nlp` writes a pose target). ``stop=True`` also holds
-the arm at rest there: q̇(t_v) = q̈(t_v) = 0.
+the arm at rest there: q̇(t_v) = q̈(t_v) = 0. The continuous optimum's jerk jumps at a stop;
+the transcription's jerk is constant per interval, so a stop between two knots shares one
+interval's jerk on both sides and is only O(h) from the continuous optimum near it (measured:
+3e-4 rad at 161 knots over 2 s), while a stop on a knot (t = k T / (K − 1)) keeps the O(h²)
+accuracy of the rest (1e-5 rad there): place stops on knots (the problem runner does).
 
 On the uniform knot grid of :mod:`planner.trajopt.transcription` (s = t / T, K knots,
 h_s = 1 / (K − 1)) a via at s_v lies on interval k = ⌊s_v / h_s⌋ (the last one for s_v near 1),
