@@ -117,7 +117,7 @@ def free_times(x0, xf, vias, start):
 
 
 def via_points(m: int, seed: int, spread: float = 0.12):
-    """m configurations near the straight joint path, at times T (i + 1)/(m + 1) ± a quarter step."""
+    """M configurations near the straight joint path, at times T (i + 1)/(m + 1) ± a quarter step."""
     rng = np.random.default_rng(seed)
     vias = [Q0 + (QG - Q0) * (i + 1) / (m + 1) + rng.uniform(-spread, spread, Q0.size) for i in range(m)]
     times = (np.arange(1, m + 1) + rng.uniform(-0.25, 0.25, m)) * T / (m + 1)
