@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy.optimize import root
 
-from planner.errors import InvalidInput, SolverError
+from planner.errors import InfeasibleProblem, InvalidInput, SolverError
 from planner.trajectory import Trajectory
 from planner.trajopt import Via, min_jerk
 from planner.trajopt.via import MAX_VIAS
@@ -235,6 +235,43 @@ def test_a_stop_splits_the_motion_into_rest_to_rest_quintics(arm):
     assert rec["stop"] and rec["speed"] <= 1e-9 and rec["acceleration"] <= 1e-9
     q, qd, qdd = traj.at(times[0])
     assert np.max(np.abs(qd)) <= 1e-9 and np.max(np.abs(qdd)) <= 1e-9
+
+
+def test_free_time_next_to_a_stop_under_a_velocity_bound(arm):
+    """A free via point whose spread start time breaks v_max still ends at the closed form's optimum.
+
+    Joint 0 goes out by 0.3 rad and back to a stop at 1 s while joints 2 and 4 move 1 rad: the
+    chord-proportional start time (0.83 s) leaves joint 0 too little time to return within its
+    bound (infeasible there, checked), while the optimum (the free-time condition at a stop)
+    stays 10 % inside every bound, so it is Flash & Hogan's unbounded one.
+    """
+    v0 = Q0 + np.array([0.3, 0.0, -1.0, 0.0, 1.0, 0.0, 0.0])
+    v1 = v0 - np.r_[0.3, np.zeros(6)]
+    chords = np.linalg.norm(v0 - Q0), np.linalg.norm(v1 - v0)
+    spread = chords[0] / sum(chords)
+
+    def conditions(t):
+        return fifth_jumps(*flash_hogan(Q0, QG, [v0, v1], np.r_[t[0], 1.0], stops=(1,)), 2)[[0]]
+
+    t0 = solve_conditions(conditions, np.array([0.6]))[0]
+    b, C = flash_hogan(Q0, QG, [v0, v1], np.r_[t0, 1.0], stops=(1,))
+    peak = np.max(np.abs(evaluate(b, C, DENSE, 1)), axis=0)
+    v_max = 1.1 * np.r_[peak[0], np.full(6, peak[1:].max())]
+    with pytest.raises(InfeasibleProblem):
+        min_jerk(
+            arm,
+            Q0,
+            q_goal=QG,
+            duration=T,
+            knots=161,
+            cost="joint",
+            v_max=v_max,
+            via=[Via.joint(v0, t=spread), Via.joint(v1, t=1.0, stop=True)],
+        )
+    via = [Via.joint(v0), Via.joint(v1, t=1.0, stop=True)]
+    traj = min_jerk(arm, Q0, q_goal=QG, duration=T, knots=161, cost="joint", v_max=v_max, via=via)
+    assert np.max(np.abs(traj.at(DENSE)[0] - evaluate(b, C, DENSE))) <= 2e-4
+    assert abs(traj.info["via"][0]["t"] - t0) <= 2e-3
 
 
 def test_free_time_search_ends_at_a_stationary_point(arm):

@@ -42,7 +42,7 @@ from planner._checks import (
     check_positive,
     check_samples,
 )
-from planner.errors import InvalidInput, NotConverged, PlannerError
+from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, PlannerError
 from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
@@ -535,6 +535,11 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
         _, _, record, f = solve_at(s)
         return f, record["via_gradient"]
 
+    if free.any() and pb.solver != "ipopt" and any(r is not None for r in (pb.v_max, pb.a_max, pb.j_max)):
+        try:
+            solve_at(s0)
+        except InfeasibleProblem:  # the spread times break a rate bound: start where none binds
+            s0 = _rate_free_times(pb, end, hull)
     s, solves = search(evaluate, s0, free) if free.any() else (s0, 1)
     x, mult, record, f = solve_at(s)
     info.update(seen[np.asarray(s, dtype=float).tobytes()][1])
@@ -545,6 +550,18 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
         record["iterations"] = sum(r["iterations"] for r in spent)
     info["via_solves"] = solves
     return x, mult, record, f, s
+
+
+def _rate_free_times(pb: _Problem, end, hull) -> np.ndarray:
+    """Return the normalized via times of the joint-cost QP's optimum without rate bounds.
+
+    Where the free-time search of the bounded QP starts when the spread times
+    (:func:`_start_times`) make it infeasible: a via point placed too close to a stop asks for
+    more than v_max, a_max or j_max there, while the rate-free optimum spreads the motion.
+    """
+    free_pb = replace(pb, v_max=None, a_max=None, j_max=None)
+    lb, ub = bounds(pb.layout, pb.arm, pb.q0, end, pb.duration, None, None, None)
+    return _solve_through(free_pb, "q", end, end, (lb, ub), hull, None, {})[4]
 
 
 def _joint_guess(pb: _Problem, q_end):
