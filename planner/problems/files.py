@@ -28,6 +28,7 @@ else:  # pragma: no cover - Python 3.10
 
 if TYPE_CHECKING:  # not imported at load: the robots import pinocchio
     from planner.collision import Scene
+    from planner.problems.tasks import Task
     from planner.robots import Arm
 
 __all__ = ["Problem", "Controller", "load", "MODES", "EXPECT_KEYS"]
@@ -44,6 +45,8 @@ EXPECT_KEYS = {
     "time_max": float,
     "tracking_error_max": float,
     "jumps_max": float,
+    "via_error_max": float,
+    "jerk_max": float,
 }
 BASELINES = ("optimal", "optimal-retimed", "retimed")
 MAX_FILE_BYTES = 1_000_000  # a problem file is a page of text
@@ -79,8 +82,9 @@ class Problem:
     (N, 4, 4) and ``follow_dt`` [s] for a follow problem, ``steps`` (VITE horizon), ``dt``
     [s per step], ``controllers`` [:class:`Controller`], ``v_max``, ``a_max`` (n,) or
     ``None``, ``optimizer`` (knots, cost, duration or None, reference),
-    ``expect`` {row name: {key: value}}, and ``scene`` (the ``[scene]`` table's
-    :class:`~planner.collision.Scene`, or ``None``).
+    ``expect`` {row name: {key: value}}, ``scene`` (the ``[scene]`` table's
+    :class:`~planner.collision.Scene`, or ``None``), and ``task`` (the ``[[via]]`` or
+    ``[pick_place]`` tables', a :class:`~planner.problems.tasks.Task`, or ``None``).
     """
 
     name: str
@@ -102,6 +106,7 @@ class Problem:
     optimizer: dict
     expect: dict
     scene: Scene | None = None
+    task: Task | None = None
 
     @property
     def final_target(self) -> np.ndarray:
@@ -739,6 +744,8 @@ _ROOT_KEYS = {
     "expect",
     "sweep",
     "scene",
+    "via",
+    "pick_place",
 }
 _VITE_KEYS = {"steps", "dt", "alpha", "beta", "gamma", "w_x", "w_theta", "projection", "go", "go_time"}
 _OPTIMIZER_KEYS = {"knots", "cost", "duration", "reference", "joint_weight"}
@@ -940,23 +947,35 @@ def load(path) -> Problem:
     description = root.string("description", "")
     arm, robot = _robot(root.table("robot", required=True))
     q0 = _start(root, arm)
-    target, follow_poses, follow_dt = _goal(root, arm, q0)
+    tasked = root.has("via") or root.has("pick_place")  # planner.problems.tasks
+    target, follow_poses, follow_dt = (None, None, None) if root.has("pick_place") else _goal(root, arm, q0)
     switches = _switches(root, arm, target, q0)
     perturbations = _perturbations(root, arm)
     if follow_poses is not None and (switches or perturbations):
         root.fail("switch", "", reason=_REACH_ONLY)
     steps, dt, shared = _vite(root)
     _check_events(root, steps, switches, perturbations)
-    if target is not None:
+    if target is not None and not tasked:
         _check_moves(path, arm, q0, target)
-    controllers = _problem_controllers(root, arm, shared, dt, target, follow_poses)
+    controllers = [] if tasked else _problem_controllers(root, arm, shared, dt, target, follow_poses)
     v_max, a_max = _limits(root, arm.n)
     names = [c.name for c in controllers]
     optimizer = _optimizer(root, dt, names)
-    expect = _expect(root, _rows(names, follow_poses, v_max))
+    rows = (
+        {"optimal", *(["planned"] if root.has("scene") else [])}
+        if tasked
+        else _rows(names, follow_poses, v_max)
+    )
+    expect = _expect(root, rows)
     if root.has("sweep"):
         root.table("sweep")  # a table; its content is read and validated by planner.sweep.check.read_spec
     scene = _scene(root)
+    task = None
+    if tasked:
+        from planner.problems.tasks import read_task
+
+        task = read_task(root, arm, q0, target, scene, optimizer)
+        target = task.target
     root.done(_ROOT_KEYS)
     return Problem(
         name=name,
@@ -978,4 +997,5 @@ def load(path) -> Problem:
         optimizer=optimizer,
         expect=expect,
         scene=scene,
+        task=task,
     )

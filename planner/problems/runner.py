@@ -21,6 +21,12 @@ with like.
 Rows of a follow problem: one per ``kind="follow"`` controller
 (:meth:`planner.ik.ArmarIK.follow`), and ``retimed``: the first follower's path retimed.
 
+Rows of a task problem (``[[via]]`` or ``[pick_place]``, :mod:`planner.problems.tasks`):
+``optimal``, :func:`planner.trajopt.min_jerk` through the task's via points (obstacle-free),
+and, with a ``[scene]``, ``planned``: the collision-free motion of the hook
+:func:`planner.problems.tasks.plan_task` (absent while the hook returns None). No gap: the
+row is the optimum; ``via_error_max`` is the largest miss of a via point (module list below).
+
 Metrics of every row (:mod:`planner.metrics`):
 
 * ``converged``: the hand ends within 1 mm of the final target;
@@ -46,7 +52,11 @@ Metrics of every row (:mod:`planner.metrics`):
   problem, whose optimum is not a reach); ``final_error`` [m];
 * follow rows: ``tracking_error`` = max_k ‖x_k − p_k‖ [m] against the object trajectory,
   and ``jumps``, the samples where the IK solution could not continue from the previous
-  one (its feasible θ1 interval closed; see planner.ik.armar.follow).
+  one (its feasible θ1 interval closed; see planner.ik.armar.follow);
+* task rows: ``via_error_max``, the largest distance [m] of the hand (forward kinematics of
+  ``traj.at(t_v)``) from a hand via point, or the largest joint error [rad] at a
+  configuration one, at the row's via times (``info["via"]``, else the given times);
+  ``collision_checked`` (with a ``[scene]``): whether a collision-free row was planned.
 """
 
 from __future__ import annotations
@@ -91,6 +101,8 @@ class ProblemResult:
 
 def work_units(problem: Problem, controllers=None, *, baseline: bool = True, gaps: bool = True) -> int:
     """How many solver runs :func:`run` makes with these options (for a progress bar)."""
+    if problem.task is not None:
+        return 1 + (problem.scene is not None)
     n = len(_selected(problem, controllers))
     retimed = baseline and problem.v_max is not None
     if problem.follow_poses is not None:
@@ -261,6 +273,8 @@ def run(
     Solver failures propagate (:class:`~planner.errors.SolverError`).
     """
     step = progress or (lambda label: None)
+    if problem.task is not None:
+        return _run_task(problem, step)
     selected = _selected(problem, controllers)
     rows: dict[str, Row] = {}
     follow = problem.follow_poses is not None
@@ -309,6 +323,64 @@ def run(
     return result
 
 
+def _run_task(problem: Problem, step) -> ProblemResult:
+    """Run a task problem: ``optimal`` through the via points, then the hook with a scene."""
+    from planner.problems.tasks import plan_task
+    from planner.trajopt import min_jerk
+
+    task = problem.task
+    assert task is not None  # the caller's branch
+    step("optimal")
+    opt = min_jerk(
+        problem.arm,
+        problem.q0,
+        target=task.target,
+        duration=task.duration,
+        knots=task.knots,
+        cost=problem.optimizer["cost"],
+        via=list(task.via),
+        dt=problem.dt,
+        **_weight(problem),
+    )
+    rows = {"optimal": Row("optimal", "optimal", opt)}
+    if problem.scene is not None:
+        step("planned")
+        planned = plan_task(problem, task, opt)
+        if planned is not None:
+            rows["planned"] = Row("planned", "planned", planned)
+    for row in rows.values():
+        row.metrics = _metrics(row.traj, problem, gap=False, progress=step)
+        row.metrics["via_error_max"] = _via_error(row.traj, problem)
+        row.metrics["collision_checked"] = None if problem.scene is None else "planned" in rows
+    _compare_with_baselines(rows, False)
+    result = ProblemResult(problem, rows)
+    result.failures = check(result)
+    return result
+
+
+def _via_error(traj: Trajectory, problem: Problem) -> float:
+    """Return the largest via point error of ``traj``: hand distance [m] or joint error [rad].
+
+    At the row's via times (``info["via"]``, else the task's given ones), by forward kinematics
+    of the row's own motion (``traj.at``), not from the optimizer's record of its errors.
+    """
+    task = problem.task
+    assert task is not None
+    recorded = traj.info.get("via") or []
+    times = [rec["t"] for rec in recorded] if len(recorded) == len(task.via) else [v.t for v in task.via]
+    if any(t is None for t in times):
+        raise InvalidInput(f"{problem.path}: the row records no times for its free via points")
+    q = traj.at(np.asarray(times, dtype=float) + traj.t[0])[0]
+    errors = []
+    for v, qi in zip(task.via, q, strict=True):
+        if v.kind == "q":
+            errors.append(float(np.max(np.abs(qi - v.value))))
+        else:
+            p = v.value if v.kind == "position" else v.value[:3, 3]
+            errors.append(float(np.linalg.norm(problem.arm.position(qi) - p)))
+    return max(errors, default=0.0)
+
+
 def _compare_with_baselines(rows: dict, follow: bool) -> None:
     """Compare every row with the baselines.
 
@@ -333,7 +405,8 @@ def check(result: ProblemResult) -> list[str]:
 
     Expectation keys (``[expect.<row>]``): ``converged``, ``limit_violation`` (booleans),
     ``gap`` ± ``gap_tol`` (|gap − expected| ≤ tol), ``straightness_max``, ``time_max``
-    [s], ``tracking_error_max`` [m], ``jumps_max`` (follow rows).
+    [s], ``tracking_error_max`` [m], ``jumps_max`` (follow rows), ``via_error_max`` [m or
+    rad] and ``jerk_max`` [m²/s⁵, the hand's ∫‖x⃛‖² dt] (task rows).
     """
     out = []
     name = result.problem.name
@@ -354,6 +427,8 @@ def check(result: ProblemResult) -> list[str]:
             ("straightness_max", "straightness"),
             ("tracking_error_max", "tracking_error"),
             ("jumps_max", "jumps"),
+            ("via_error_max", "via_error_max"),
+            ("jerk_max", "jerk"),
         )
         for key, metric in pairs:
             if key in exp and not (m.get(metric) is not None and m[metric] <= exp[key]):

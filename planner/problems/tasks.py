@@ -1,0 +1,335 @@
+"""Tasks of a problem file: a sequence of targets (``[[via]]``) or a pick-and-place (``[pick_place]``).
+
+A task is what the optimizer's motion must do besides reaching its final target: pass through
+via points (:class:`planner.trajopt.Via`), stop where it grasps and releases, and, for a
+pick-and-place, carry an object between the two. The runner solves it with
+:func:`planner.trajopt.min_jerk` through the via points (obstacle-free; the ``optimal`` row)
+and, when the problem has a ``[scene]``, hands it to :func:`plan_task` (the hook of the
+collision-free planner). Schema, documented for users in ``problems/README.md``::
+
+    [[via]]                          # in the order the motion passes them; [target] is the last point
+    position = [0.30, 0.25, -0.20]   # a hand position [m]; + rpy_deg: a pose; or pose = 4 rows; or q / q_deg
+    t = 0.8                          # optional [s]: its time; free (optimized) when absent
+    tol = 0.002                      # optional [m] (hand) or [rad] (configuration), default 0
+    rot_tol_deg = 2.0                # optional, a pose: orientation tolerance [deg], default 0
+    stop = false                     # optional: at rest there
+
+    [pick_place]
+    durations = [2.0, 2.5, 1.0]      # [s]: reach (start → pick), transfer (pick → place), depart
+    approach = 0.10                  # [m]: pre-grasp and pre-place points back along the approach axis
+    retreat = 0.10                   # [m]: lift and depart points back along it (default: approach)
+    axis = "z"                       # the hand's approach axis in the hand frame: x, y, z, -x, -y, -z
+    tol = 0.0                        # [m]: the approach and retreat points' tolerance
+    object = "Can1"                  # the grasped object: a [scene] object, or a [pick_place.object] table
+    [pick_place.pick]                # the hand pose at the grasp: position + rpy_deg, or pose
+    [pick_place.place]               # the hand pose at the release
+    [pick_place.object]              # instead of object = "...": a shape in the hand frame at the grasp
+    kind = "cylinder"                # box (size), sphere (radius), cylinder / capsule (radius, length), mesh
+    radius = 0.03
+    length = 0.12
+    position = [0.0, 0.0, 0.1]       # [m] in the hand frame; rpy_deg or quaternion
+
+A pick-and-place becomes five via points and a final target: pre-grasp P·Tr(−approach a) (free
+time), the grasp P (t = d₁, stop), the lift P·Tr(−retreat a) (free), the pre-place
+L·Tr(−approach a) (free), the release L (t = d₁ + d₂, stop), and the final target
+L·Tr(−retreat a) at T = d₁ + d₂ + d₃ (a the approach axis, P and L the pick and place poses).
+The optimizer's knots are then the fewest ≥ ``optimizer.knots`` that put both stops on knots
+(:func:`aligned_knots`: a stop between knots shares one interval's jerk on both sides).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from planner import _checks
+from planner.errors import InvalidInput
+
+if TYPE_CHECKING:
+    from planner.problems.files import Problem, _Table
+    from planner.trajectory import Trajectory
+    from planner.trajopt import Via
+
+__all__ = ["Grasp", "Task", "aligned_knots", "plan_task", "read_task"]
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+_VIA_KEYS = {"position", "rpy_deg", "pose", "q", "q_deg", "t", "tol", "rot_tol_deg", "stop"}
+_PICK_KEYS = {"durations", "approach", "retreat", "axis", "tol", "object", "pick", "place"}
+_OBJECT_KEYS = {
+    "name",
+    "kind",
+    "position",
+    "rpy_deg",
+    "quaternion",
+    "size",
+    "radius",
+    "length",
+    "file",
+    "scale",
+}
+
+
+@dataclass(frozen=True)
+class Grasp:
+    """The object the hand carries from the grasp to the release.
+
+    Attributes
+    ----------
+    name : str
+        The object's name (a scene object's, or the table's ``name``, default "grasped").
+    shapes : tuple of Shape
+        Its shapes in the hand frame [m] (a scene object's placed by the inverse pick pose).
+    from_scene : bool
+        Whether it is a scene object (which the collision check must then move with the hand
+        between ``t_pick`` and ``t_place`` and leave at the place afterwards).
+    pick, place : ndarray (4, 4)
+        The hand poses at the grasp and the release.
+    t_pick, t_place : float
+        Their times [s].
+    """
+
+    name: str
+    shapes: tuple
+    from_scene: bool
+    pick: np.ndarray
+    place: np.ndarray
+    t_pick: float
+    t_place: float
+
+
+@dataclass(frozen=True)
+class Task:
+    """What the optimizer's motion passes through, and the grasp of a pick-and-place.
+
+    ``kind`` "sequence" ([[via]]) or "pick_place"; ``via`` the :class:`~planner.trajopt.Via`
+    points in order; ``target`` the final hand target ((3,) or (4, 4)); ``duration`` T [s];
+    ``knots`` the optimizer's knots (stops at given times on knots); ``grasp`` a
+    :class:`Grasp` or None.
+    """
+
+    kind: str
+    via: tuple
+    target: np.ndarray
+    duration: float
+    knots: int
+    grasp: Grasp | None = None
+
+
+def aligned_knots(knots: int, duration: float, times) -> int | None:
+    """Return the fewest knots K ≥ ``knots`` (≤ MAX_KNOTS) that put every time on a knot, or None.
+
+    A time t is on a knot when t (K − 1) / T is an integer (to 1e-9 of it).
+    """
+    s = np.asarray(list(times), dtype=float) / duration
+    for K in range(knots, _checks.MAX_KNOTS + 1):
+        steps = s * (K - 1)
+        if np.all(np.abs(steps - np.round(steps)) <= 1e-9 * np.maximum(1.0, steps)):
+            return K
+    return None
+
+
+def _via(table: _Table, arm, q0) -> Via:
+    """Return one ``[[via]]`` table: a configuration or a hand target, its time, tolerances and stop."""
+    from planner.problems.files import _angles, _check_reach, _target
+    from planner.trajopt import Via
+
+    t = table.number("t", positive=True, maximum=_checks.MAX_DURATION)
+    stop = table.boolean("stop", False)
+    rot = table.number("rot_tol_deg", 0.0, minimum=0.0, maximum=179.0)
+    if table.has("q") or table.has("q_deg"):
+        if any(table.has(k) for k in ("position", "pose", "rpy_deg")):
+            table.fail(
+                table.dotted("q"), "", reason="give a configuration (q, q_deg) or a hand target, not both"
+            )
+        q = _angles(table, "q", arm.n, required=True)
+        tol = table.number("tol", 0.0, minimum=0.0, maximum=np.pi)
+        if rot:
+            table.fail(table.dotted("rot_tol_deg"), "", reason="rot_tol_deg applies to a hand pose")
+        table.done(_VIA_KEYS)
+        if not arm.within_limits(q):
+            table.fail(
+                table.dotted("q"), "", reason=f"the configuration is outside the joint limits of {arm.name}"
+            )
+        return Via.joint(q, t=t, tol=tol, stop=stop)
+    tol = table.number("tol", 0.0, minimum=0.0, maximum=_checks.MAX_LENGTH)
+    target = _target(table, extra=_VIA_KEYS - {"position", "rpy_deg", "pose"})
+    if rot and target.shape != (4, 4):
+        table.fail(
+            table.dotted("rot_tol_deg"), "", reason="rot_tol_deg applies to a pose (give rpy_deg or pose)"
+        )
+    _check_reach(table.path, table.key, arm, target, q0)
+    return Via.hand(target, t=t, tol=tol, rot_tol=np.radians(rot), stop=stop)
+
+
+def _sequence(root: _Table, arm, q0, duration: float) -> tuple:
+    """Return the ``[[via]]`` points, checked against the duration (order of the given times)."""
+    from planner.trajopt.via import MAX_VIAS, checked_vias
+
+    tables = root.tables("via", cap=MAX_VIAS)
+    vias = tuple(_via(t, arm, q0) for t in tables)
+    try:
+        checked_vias(list(vias), arm, duration)
+    except InvalidInput as exc:
+        root.fail("via", "", reason=f"{exc} (optimizer.duration = {duration:g} s)")
+    return vias
+
+
+def _offset(T: np.ndarray, axis: np.ndarray, distance: float) -> np.ndarray:
+    """Return T · Tr(−distance · axis): the pose moved back along its hand-frame ``axis``."""
+    out = T.copy()
+    out[:3, 3] = T[:3, 3] - distance * (T[:3, :3] @ axis)
+    return out
+
+
+def _grasped(table: _Table, scene, pick: np.ndarray) -> tuple[str, tuple, bool]:
+    """Return the grasped object: (name, shapes in the hand frame, from the scene)."""
+    from planner.collision.scene_table import _KINDS, _shape
+    from planner.collision.shapes import Shape
+
+    if table.has("object") and isinstance(table.data["object"], str):
+        name = table.string("object", required=True, max_length=_checks.MAX_LABEL_LENGTH)
+        if scene is None or name not in scene.names:
+            have = "no [scene]" if scene is None else "the scene's objects: " + ", ".join(scene.names[:20])
+            table.fail(table.dotted("object"), "", reason=f"no scene object {name!r} ({have})")
+        obj = next(o for o in scene.objects if o.name == name)
+        inverse = np.linalg.inv(pick)
+        shapes = tuple(
+            Shape(s.kind, s.dims, inverse @ s.pose, s.name, s.vertices, s.faces, s.convex) for s in obj.shapes
+        )
+        return name, shapes, True
+    sub = table.table("object", required=True)
+    kind = sub.string("kind", required=True, choices=_KINDS)
+    name = sub.string("name", "grasped", max_length=_checks.MAX_LABEL_LENGTH)
+    shape = _shape(sub, kind, name, table.path)
+    sub.done(_OBJECT_KEYS)
+    return name, (shape,), False
+
+
+def _pick_place(root: _Table, arm, q0, scene, optimizer: dict) -> Task:
+    """Return the ``[pick_place]`` table as five via points and a final target (module docstring)."""
+    from planner.problems.files import _check_reach, _target
+    from planner.trajopt import Via
+
+    t = root.table("pick_place", required=True)
+    durations = t.vector("durations", 3, required=True, positive=True)
+    for d in durations:
+        t.check(
+            t.dotted("durations"),
+            _checks.check_positive,
+            d,
+            min=_checks.MIN_DURATION,
+            max=_checks.MAX_DURATION,
+        )
+    approach = t.number("approach", required=True, minimum=0.0, maximum=_checks.MAX_LENGTH)
+    retreat = t.number("retreat", approach, minimum=0.0, maximum=_checks.MAX_LENGTH)
+    name = t.string("axis", "z", choices=("x", "y", "z", "-x", "-y", "-z"))
+    axis = np.zeros(3)
+    axis[_AXES[name[-1]]] = -1.0 if name.startswith("-") else 1.0
+    tol = t.number("tol", 0.0, minimum=0.0, maximum=_checks.MAX_LENGTH)
+    poses = {}
+    for key in ("pick", "place"):
+        sub = t.table(key, required=True)
+        T = _target(sub)
+        if T.shape != (4, 4):
+            sub.fail(sub.dotted("position"), "", reason=f"the {key} is a hand pose: give rpy_deg (or pose)")
+        _check_reach(root.path, sub.key, arm, T, q0)
+        poses[key] = T
+    obj_name, shapes, from_scene = _grasped(t, scene, poses["pick"])
+    t.done(_PICK_KEYS)
+    t_pick, t_place = float(durations[0]), float(durations[0] + durations[1])
+    T_total = float(np.sum(durations))
+    points = [
+        (_offset(poses["pick"], axis, approach), None, tol, False) if approach > 0 else None,
+        (poses["pick"], t_pick, 0.0, True),
+        (_offset(poses["pick"], axis, retreat), None, tol, False) if retreat > 0 else None,
+        (_offset(poses["place"], axis, approach), None, tol, False) if approach > 0 else None,
+        (poses["place"], t_place, 0.0, True),
+    ]
+    via = tuple(Via.hand(P, t=when, tol=tl, stop=stop) for P, when, tl, stop in filter(None, points))
+    target = _offset(poses["place"], axis, retreat)
+    for i, v in enumerate(via):
+        _check_reach(root.path, f"pick_place (via point {i})", arm, v.value, q0)
+    if retreat > 0:
+        _check_reach(root.path, "pick_place (the final retreat)", arm, target, q0)
+    knots = _knots(root, optimizer["knots"], T_total, [t_pick, t_place])
+    grasp = Grasp(obj_name, shapes, from_scene, poses["pick"], poses["place"], t_pick, t_place)
+    return Task("pick_place", via, target, T_total, knots, grasp)
+
+
+def _knots(root: _Table, knots: int, duration: float, stops) -> int:
+    """Return the optimizer's knots with every stop of a given time on a knot (:func:`aligned_knots`)."""
+    K = aligned_knots(knots, duration, stops)
+    if K is None:
+        times = ", ".join(f"{s:g}" for s in stops)
+        root.fail(
+            "optimizer.knots",
+            "",
+            reason=f"no grid of at most {_checks.MAX_KNOTS} knots over {duration:g} s has the stops "
+            f"at {times} s on knots: choose durations with a common step",
+        )
+    return K
+
+
+def read_task(root: _Table, arm, q0, target, scene, optimizer: dict) -> Task:
+    """Read the task of a problem file that has ``[[via]]`` or ``[pick_place]``.
+
+    ``target``: the ``[target]`` (the sequence's last point; None for a pick-and-place, which
+    derives it); ``optimizer``: the read ``[optimizer]`` (a sequence needs its ``duration``).
+    Raises :class:`~planner.errors.ProblemFileError` naming the key, or
+    :class:`~planner.errors.Unreachable` for a hand point out of reach.
+    """
+    has_via, has_pick = root.has("via"), root.has("pick_place")
+    if has_via and has_pick:
+        root.fail("via", "", reason="give [[via]] (a sequence) or [pick_place], not both")
+    refused = (
+        ("controller", "[[controller]]"),
+        ("limits", "[limits]"),
+        ("switch", "[[switch]]"),
+        ("perturbation", "[[perturbation]]"),
+        ("follow", "[follow]"),
+    )
+    for key, what in refused:
+        if root.has(key):
+            root.fail(
+                key, "", reason=f"a task ([[via]] or [pick_place]) compares the optimizer only: no {what}"
+            )
+    if optimizer["reference"] is not None:
+        root.fail("optimizer.reference", "", reason="a task has no controller rows to take a duration from")
+    if has_pick:
+        if root.has("target"):
+            root.fail(
+                "target", "", reason="a pick-and-place derives its final target (the retreat from the place)"
+            )
+        if optimizer["duration"] is not None:
+            root.fail(
+                "optimizer.duration",
+                "",
+                reason="a pick-and-place's duration is the sum of pick_place.durations",
+            )
+        return _pick_place(root, arm, q0, scene, optimizer)
+    duration = optimizer["duration"]
+    if duration is None:
+        root.fail("optimizer.duration", "", reason="a sequence of via points needs optimizer.duration [s]")
+    via = _sequence(root, arm, q0, duration)
+    stops = [v.t for v in via if v.stop and v.t is not None]
+    knots = _knots(root, optimizer["knots"], duration, stops) if stops else optimizer["knots"]
+    return Task("sequence", via, target, duration, knots)
+
+
+def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | None:
+    """Return the collision-free motion of the task among the scene: a HOOK for ``planner.plan``.
+
+    The hook of the collision-free planner (issue 20). The runner calls it for a task problem
+    with a ``[scene]``, after the obstacle-free ``optimal`` row (``motion``:
+    :func:`planner.trajopt.min_jerk` through ``task.via``). It is to return the motion through
+    the same via points (and stops, at the same times) certified collision-free on the exact
+    model among ``problem.scene``, with ``task.grasp.shapes`` attached to the hand between
+    ``task.grasp.t_pick`` and ``t_place`` (and a scene object removed from the world while it
+    is held, then left at the release); the runner reports it as the ``planned`` row.
+
+    Not filled yet: ``planner.plan`` takes neither via points nor attached objects. Returns
+    None, and the runner reports the ``optimal`` row with ``collision_checked`` False.
+    """
+    return None
