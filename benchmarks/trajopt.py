@@ -27,6 +27,13 @@ Times are medians of ``--repeat`` wall-clock runs on whatever machine runs this 
 report says how many cores it saw). Solver times exclude Python set-up where the solver
 reports its own; "call" times are the whole public call.
 
+``--via`` measures instead via points (issue 22): ARMAR, T = 2 s from Q0 to QG through 5
+via points (configurations near the straight joint path, or their hand positions), at
+given times (k T / 6) or free; the joint-cost QP, IPOPT for hand points, the hand cost; and
+Drake's ``KinematicTrajectoryOptimization`` through the same 5 hand positions at the same
+times (path-energy cost), when ``pydrake`` imports. The first call of each case (the NLP
+built or loaded) is not timed; it is reported apart.
+
 ``--first-call`` measures instead the first hand-cost ``min_jerk`` of a fresh process (the
 same ARMAR reach, 50 knots), each run a new Python process timed from inside (imports and
 arm apart), alternating: with the built NLP in the cache folder (deserialized), with a fresh
@@ -53,7 +60,7 @@ import numpy as np
 
 import planner as pl
 from planner.metrics import squared_jerk
-from planner.trajopt import min_jerk
+from planner.trajopt import Via, min_jerk
 
 Q0 = np.array([0.2, 0.3, -0.5, 1.2, 1.0, 0.1, 0.0])
 DX = np.array([0.08, -0.05, 0.06])
@@ -425,7 +432,7 @@ import json, time
 start = time.perf_counter()
 import numpy as np
 import planner as pl
-from planner.trajopt import min_jerk
+from planner.trajopt import Via, min_jerk
 imported = time.perf_counter() - start
 arm = pl.robots.armar7()
 q0 = np.array([0.2, 0.3, -0.5, 1.2, 1.0, 0.1, 0.0])
@@ -520,6 +527,181 @@ def bench_first_call(repeat: int, before: str | None) -> list:
     return rows
 
 
+QG = np.array([0.5, 0.1, -0.8, 0.9, 1.5, -0.1, 0.2])
+
+
+def _via_cases(arm, rng, knots: int):
+    """(label, min_jerk keyword arguments) of the --via cases: 5 via points over T = 2 s."""
+    qs = [Q0 + (QG - Q0) * (i + 1) / 6 + rng.uniform(-0.1, 0.1, Q0.size) for i in range(5)]
+    times = 2.0 * np.arange(1, 6) / 6
+    common = dict(duration=2.0, knots=knots, v_max=None)
+    joint = dict(common, q_goal=QG, cost="joint")
+    hand = dict(common, target=arm.position(QG))
+    positions = [arm.position(q) for q in qs]
+    return (
+        [
+            (
+                "5 configurations, given times (joint QP)",
+                dict(joint, via=[Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]),
+            ),
+            (
+                "5 configurations, free times (joint QP + time search)",
+                dict(joint, via=[Via.joint(q) for q in qs]),
+            ),
+            (
+                "5 hand positions, given times, joint cost (IPOPT)",
+                dict(
+                    hand, cost="joint", via=[Via.hand(p, t=t) for p, t in zip(positions, times, strict=True)]
+                ),
+            ),
+            (
+                "5 hand positions, free times, joint cost (IPOPT + time search)",
+                dict(hand, cost="joint", via=[Via.hand(p) for p in positions]),
+            ),
+            (
+                "5 hand positions, given times, hand cost (IPOPT)",
+                dict(
+                    hand,
+                    cost="hand",
+                    joint_weight=1e-2,
+                    via=[Via.hand(p, t=t) for p, t in zip(positions, times, strict=True)],
+                ),
+            ),
+        ],
+        positions,
+        times,
+    )
+
+
+def bench_via(repeat: int, knots: int) -> list:
+    """Rows of the --via benchmark (module docstring)."""
+    arm = pl.robots.armar7()
+    cases, positions, times = _via_cases(arm, np.random.default_rng(0), knots)
+    rows = []
+    for label, kwargs in cases:
+        start = time.perf_counter()
+        min_jerk(arm, Q0, **kwargs)  # the first call: NLP built or loaded
+        first = time.perf_counter() - start
+        calls, solves = [], []
+        for _ in range(repeat):
+            start = time.perf_counter()
+            traj = min_jerk(arm, Q0, **kwargs)
+            calls.append(time.perf_counter() - start)
+            solves.append(traj.info["solve_time"])
+        miss = max(rec["error"] for rec in traj.info["via"])
+        ts = ", ".join(f"{rec['t']:.3f}" for rec in traj.info["via"])
+        rows.append(
+            (
+                f"`min_jerk` {label}, {knots} knots",
+                f"{1e3 * _median(solves):.1f}",
+                f"{1e3 * _median(calls):.1f}",
+                f"{traj.info['solver']}, {traj.info.get('via_solves', 1)} solves, via error {miss:.1e}, "
+                f"times {ts} s, cost {traj.info['cost']:.4g}; first call {1e3 * first:.0f} ms",
+            )
+        )
+    rows.append(_derivative_free(arm, cases[0][1], cases[1][1]))
+    rows += bench_drake_via(arm, positions, times, repeat)
+    return rows
+
+
+def _derivative_free(arm, given: dict, free: dict) -> tuple:
+    """Nelder–Mead over the 5 configurations' times (each value a given-time QP) against the search.
+
+    Counts the solves until the cost is within 1e-6 (relative) of the free-time search's optimum.
+    """
+    from scipy.optimize import minimize
+
+    best = min_jerk(arm, Q0, **free)
+    target = best.info["cost"] * (1 + 1e-6)
+    vias = [v.value for v in given["via"]]
+    count = {"solves": 0, "reached": None}
+
+    def cost(t):
+        count["solves"] += 1
+        if np.any(np.diff(np.r_[0.0, t, 2.0]) <= 0.01):
+            return np.inf
+        via = [Via.joint(q, t=float(ti)) for q, ti in zip(vias, t, strict=True)]
+        value = min_jerk(arm, Q0, **dict(given, via=via)).info["cost"]
+        if value <= target and count["reached"] is None:
+            count["reached"] = count["solves"]
+        return value
+
+    start = time.perf_counter()
+    t0 = np.array([v.t for v in given["via"]])
+    minimize(cost, t0, method="Nelder-Mead", options={"xatol": 1e-6, "fatol": 1e-9, "maxfev": 2000})
+    elapsed = time.perf_counter() - start
+    reached = count["reached"]
+    return (
+        "Nelder–Mead over the same 5 times (each a given-time QP), from the given times",
+        "",
+        f"{1e3 * elapsed:.0f}",
+        f"{count['solves']} solves in all; within 1e-6 of the search's optimum after "
+        f"{reached if reached is not None else 'never (in 2000)'} solves (the gradient search: "
+        f"{best.info['via_solves']})",
+    )
+
+
+def bench_drake_via(arm, positions, times, repeat) -> list:
+    """Drake's KinematicTrajectoryOptimization through the same hand positions at the same times."""
+    try:
+        from pydrake.all import (
+            BsplineTrajectory,
+            KinematicTrajectoryOptimization,
+            MultibodyPlant,
+            Parser,
+            PositionConstraint,
+            Solve,
+        )
+    except ImportError:
+        return [("Drake KinematicTrajectoryOptimization, 5 hand positions", "—", "", "pydrake not installed")]
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(_urdf(arm), "urdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"))
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+    n, duration, points = arm.n, 2.0, 16
+    goal = arm.position(QG)
+    elapsed, ok, miss = [], True, 0.0
+    for _ in range(repeat):
+        start = time.perf_counter()
+        trajopt = KinematicTrajectoryOptimization(n, points)
+        prog = trajopt.get_mutable_prog()
+        trajopt.AddDurationConstraint(duration, duration)
+        trajopt.AddPathEnergyCost(1.0)
+        trajopt.AddPositionBounds(arm.lower, arm.upper)
+        trajopt.AddPathPositionConstraint(Q0, Q0, 0)
+        tcp = plant.GetFrameByName("tcp")
+        for p, t in [*zip(positions, times, strict=True), (goal, duration)]:
+            c = PositionConstraint(plant, plant.world_frame(), p, p, tcp, np.zeros(3), context)
+            trajopt.AddPathPositionConstraint(c, t / duration)
+        trajopt.AddPathVelocityConstraint(np.zeros(n), np.zeros(n), 0)
+        trajopt.AddPathVelocityConstraint(np.zeros(n), np.zeros(n), 1)
+        guess = np.linspace(Q0, QG, points)
+        trajopt.SetInitialGuess(BsplineTrajectory(trajopt.basis(), list(guess.reshape(points, n, 1))))
+        result = Solve(prog)
+        elapsed.append(time.perf_counter() - start)
+        ok = ok and result.is_success()
+        traj = trajopt.ReconstructTrajectory(result)
+        errs = []
+        for p, t in [*zip(positions, times, strict=True), (goal, duration)]:
+            plant.SetPositions(context, traj.value(t).ravel())
+            errs.append(
+                np.linalg.norm(
+                    plant.CalcRelativeTransform(context, plant.world_frame(), tcp).translation() - p
+                )
+            )
+        miss = max(miss, float(max(errs)))
+    return [
+        (
+            "Drake KinematicTrajectoryOptimization, 5 hand positions, given times "
+            f"({result.get_solver_id().name()})",
+            f"{1e3 * _median(elapsed):.0f}",
+            "",
+            f"success {ok}, {points} control points, path-energy cost, via error {miss:.1e} m",
+        )
+    ]
+
+
 def _has_drake() -> bool:
     try:
         import pydrake.all  # noqa: F401
@@ -534,12 +716,23 @@ def main(argv=None) -> None:
     parser.add_argument("--knots", type=int, default=50)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--first-call", action="store_true", help="the first-call benchmark only")
+    parser.add_argument("--via", action="store_true", help="the via-point benchmark only")
     parser.add_argument("--before", help="with --first-call: a checkout of planner before the NLP cache")
     args = parser.parse_args(argv)
     if args.first_call:
         load = os.getloadavg()[0]
         rows = bench_first_call(args.repeat, args.before)
         print("| what | first call [ms] | second call [ms] | notes |")
+        print("|---|---:|---:|---|")
+        for row in rows:
+            print("| " + " | ".join(row) + " |")
+        end = os.getloadavg()[0]
+        print(f"\nload average {load:.1f} at the start, {end:.1f} at the end; {os.cpu_count()} cores")
+        return
+    if args.via:
+        load = os.getloadavg()[0]
+        rows = bench_via(args.repeat, args.knots)
+        print("| what | solver time [ms] | call [ms] | notes |")
         print("|---|---:|---:|---|")
         for row in rows:
             print("| " + " | ".join(row) + " |")

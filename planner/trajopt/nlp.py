@@ -490,6 +490,11 @@ class HandNLP:
         x = ca.veccat(Q, V, A, U, Z)
         G = ca.veccat(*g)
         options = dict(_IPOPT)
+        if self.vias:
+            # a via row reaches every interval (its one-hot parameter picks one): quasi-dense
+            # rows, which MUMPS's automatic ordering (AMF here) fills in to ~0.4 s per
+            # iteration at 30 knots, 5 hand vias; QAMD orders them last (benchmarks/trajopt.md)
+            options["ipopt.mumps_pivot_order"] = 6
         self.libraries: list[str] = []  # the compiled libraries the functions call
         if cost == "hand":
             interval_cost, interval_hess = _interval_functions(arm)

@@ -39,10 +39,10 @@ with λ⁰, λ¹, λ² the multipliers of the via's rows on q(s_v), q'(s_v), q''
 derivative of each row in s is the next derivative of the cubic), so every solve gives V
 and its exact gradient. The search (:func:`search`) runs BFGS on unconstrained variables
 that keep the order of the list and a gap of :data:`MIN_GAP` (softmax weights of the gaps
-between given times), and converges in a few solves. Measured against the alternatives
-(benchmarks/trajopt.md, "Via points"): the time as a variable of one NLP makes even the joint
-cost nonconvex (the times multiply the knot states) and breaks the uniform grid; a
-derivative-free search needs several times the solves of the gradient search.
+between given times), and converges in a few solves (about 20 for 5 free via points;
+benchmarks/trajopt.md, "Via points", with Nelder–Mead over the same times for comparison).
+The time as a variable of one NLP was not chosen: it makes even the joint cost nonconvex
+(the times multiply the knot states) and breaks the uniform grid.
 """
 
 from __future__ import annotations
