@@ -95,7 +95,9 @@ class ReachInfo(Result):
     ``final_error`` [m] the hand's distance to the last target; ``limit_hits`` the steps
     that saturated a joint, ``limit_hit_joints`` their names; ``max_qp_excess`` [rad];
     ``theta_targets`` the configurations θ_T of eq. 5 (one per target);
-    ``switches`` [[step, target]], ``perturbations`` [[step, Δq]].
+    ``switches`` [[step, target]], ``perturbations`` [[step, Δq]]. With collision rows
+    (``collision=``) ``status`` may also be "stopped" (no step could be taken safely), and
+    ``collision`` holds the damper's record (:meth:`~planner.control.MultiReferential.reach`).
     """
 
     controller: str
@@ -133,6 +135,7 @@ class ReachInfo(Result):
     theta_targets: list
     switches: list
     perturbations: list
+    collision: dict | None = _optional()
 
 
 @dataclass(frozen=True, kw_only=True)

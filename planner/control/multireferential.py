@@ -30,6 +30,19 @@ The same VITEs in seconds are r̈ = a(−ṙ + G b(r_T − r)) with a = α/dt, b
 (:mod:`planner.control.vite`): ``alpha_rate=a, beta_rate=b`` instead of α, β sets
 α = a·dt, β = b·dt, so that refining ``dt`` keeps the motion (to first order in dt).
 
+Collision rows. With ``collision=cm`` (a :class:`~planner.collision.model.CollisionModel`
+of the arm) and ``projection="qp"``, the QP also holds, for each proxy pair within the
+influence distance d_i, Faverjon & Tournassoud's velocity damper linearized through the
+pair's exact Jacobian, J_p Δθ ≥ min(0, −ξ dt (d_p − d_s)/(d_i − d_s))
+(:mod:`planner.control.damper`; capped at 0 so that Δθ = 0 always satisfies the rows and the
+bounds). Each step is proven free on the exact model over the straight segment to the next
+sample before it is taken (a travel bound on the proxy pairs, coal's distances where the
+proxy cannot decide); a step that is not proven is halved, and after
+:data:`~planner.control.damper.HALVINGS` halvings, or when the QP has no verified answer, the
+rollout stops at that sample (status "stopped", ``info["collision"]["stop_reason"]``): it
+never steps into a contact. The closed-form projection cannot hold rows and refuses
+``collision``.
+
 GO signal. G = 1 with ``go="step"`` (default): the paper's eq. 3, which starts from rest
 with a step in acceleration (an impulse of jerk: the discrete hand ∫‖x⃛‖² dt grows like
 1/dt). ``go="smooth"`` gates both VITEs, joint and hand, by the same
@@ -87,11 +100,13 @@ from planner._checks import (
     show,
 )
 from planner._silence import silenced
+from planner.control.damper import HALVINGS, Damper, check_damper, pair_speeds
 from planner.control.projection import _closed_form_step
 from planner.control.qp import DEFAULT_SOLVER, _qp_problem, check_solver, make_qp
+from planner.control.qp_rows import ROW_SOLVERS, RowsQP
 from planner.control.vite import _go_signal, check_gains, check_go, gains_from_rates
 from planner.control.weights import MODES
-from planner.errors import InvalidInput, Unreachable
+from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.results import ReachInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
@@ -218,6 +233,22 @@ class MultiReferential:
     stop_tol, rot_tol, rest_tol : float
         Stop rule: hand within ``stop_tol`` [m] (1 mm) and ``rot_tol`` [rad] of the
         target, max |q̇| ≤ ``rest_tol`` [rad/s].
+    collision : planner.collision.CollisionModel, optional
+        Obstacles (and the arm's own body): the QP gets the velocity-damper rows of
+        :mod:`planner.control.damper` beside its bounds, and every step is proven free on
+        the exact model before it is taken (module docstring, "Collision rows"). Needs
+        ``projection="qp"`` and a solver of :data:`planner.control.qp_rows.ROW_SOLVERS`
+        ("daqp", "quadprog"): the closed-form projection has no inequality rows and is refused.
+    xi : float, optional
+        ξ [m/s], the approach speed allowed at ``d_influence`` (default
+        :data:`~planner.control.damper.DEFAULT_XI` = 0.3 m/s).
+    d_influence : float, optional
+        d_i [m]: proxy pairs closer than this get a row (default 0.08 m).
+    d_safe : float, optional
+        d_s [m], 0 ≤ d_s < d_i: the proxy distance the damper approaches and does not cross
+        (default 0.01 m).
+    rows_per_pair : int, optional
+        Rows kept per exact pair, its nearest proxy pairs (default 3).
     """
 
     def __init__(
@@ -244,6 +275,11 @@ class MultiReferential:
         stop_tol: float = 1e-3,
         rot_tol: float = 1e-3,
         rest_tol: float = 1e-2,
+        collision=None,
+        xi: float | None = None,
+        d_influence: float | None = None,
+        d_safe: float | None = None,
+        rows_per_pair: int | None = None,
     ):
         if not isinstance(arm, Arm):
             raise InvalidInput(
@@ -275,6 +311,57 @@ class MultiReferential:
         self.stop_tol = check_positive(stop_tol, "stop_tol [m]", min=MIN_TOL, max=MAX_LENGTH)
         self.rot_tol = check_positive(rot_tol, "rot_tol [rad]", min=MIN_TOL, max=math.pi)
         self.rest_tol = check_positive(rest_tol, "rest_tol [rad/s]", min=MIN_TOL, max=MAX_RATE)
+        self.collision = self._collision(collision, (xi, d_influence, d_safe, rows_per_pair))
+
+    def _collision(self, model, options):
+        """Check ``collision`` and the damper options; set (ξ, d_i, d_s, rows per pair)."""
+        names = ("xi", "d_influence", "d_safe", "rows_per_pair")
+        if model is None:
+            given = [name for name, value in zip(names, options, strict=True) if value is not None]
+            if given:
+                raise InvalidInput(f"{', '.join(given)}: damper options apply with collision=CollisionModel")
+            self.damper_options = None
+            return None
+        from planner.collision.model import CollisionModel
+
+        if not isinstance(model, CollisionModel):
+            raise InvalidInput(f"collision must be a planner.collision.CollisionModel, got {show(model)}")
+        if model.arm is not self.arm:
+            raise InvalidInput("collision: the CollisionModel must be of this controller's arm")
+        if self.projection != "qp":
+            raise InvalidInput(
+                "collision rows need projection='qp': the closed-form projection (eq. 11) has no "
+                "inequality rows, so it cannot keep the arm off obstacles"
+            )
+        if self.solver not in ROW_SOLVERS:
+            raise InvalidInput(
+                f"solver {self.solver!r} cannot take collision rows: choose one of {list(ROW_SOLVERS)}"
+            )
+        self.damper_options = check_damper(*options)
+        self._speeds: np.ndarray | None = None
+        self._weights: np.ndarray | None = None
+        return model
+
+    def _new_damper(self) -> Damper:
+        """Return a new :class:`~planner.control.damper.Damper` for one rollout (weights computed once)."""
+        from planner.collision.certificate import displacement_weights
+
+        model, arm = self.collision, self.arm
+        if self._speeds is None:
+            self._speeds = pair_speeds(model)
+            self._weights = displacement_weights(model, arm.lower, arm.upper)
+        assert self.damper_options is not None
+        xi, d_i, d_s, rows = self.damper_options
+        return Damper(
+            model,
+            xi=xi,
+            d_influence=d_i,
+            d_safe=d_s,
+            rows_per_pair=rows,
+            dt=self.dt,
+            speeds=self._speeds,
+            weights=self._weights,
+        )
 
     def _velocity_bound(self, value) -> np.ndarray:
         """v̄ (n,) [rad/s] from a number or (n,), each in [MIN_RATE, MAX_RATE]; QP only."""
@@ -371,7 +458,14 @@ class MultiReferential:
             converged / converged_step / converged_time, final_error, limit_hits
             (steps with a saturated joint), limit_hit_joints, max_qp_excess,
             qp_inaccurate_steps (OSQP "solved inaccurate" steps), theta_targets,
-            switches, perturbations.
+            switches, perturbations. With collision rows: status "stopped" when no step
+            could be taken safely, and ``collision``: ξ, d_influence, d_safe, rows_per_pair,
+            margin [m], proxy_pairs, exact_pairs, active_steps (steps with a row),
+            max_rows, evaluations (proxy pairs evaluated), exact_checks (exact pair
+            distances measured), min_proxy_distance [m], min_clearance_bound [m] (a
+            proven lower bound on the exact clearance over the straight segments between
+            the samples, capped at d_influence), halvings, stopped, stop_reason,
+            qp_row_fallbacks.
 
         Raises
         ------
@@ -379,8 +473,11 @@ class MultiReferential:
             Bad q0 (shape, NaN, outside the limits), target, steps or events.
         Unreachable
             A target has no in-limit configuration (eq. 5).
+        InfeasibleProblem
+            With collision rows: q0 is in collision on the exact model.
         SolverError
-            The QP solver failed at some step.
+            The QP solver failed at some step (without collision rows; with them the
+            rollout stops instead).
         """
         arm = self.arm
         q0 = arm.check_q(q0, "q0")
@@ -483,6 +580,11 @@ class _Projection:
         self.qp = None if ctrl.solver is None else make_qp(ctrl.solver, n, fast=ctrl.qp_fast)
         self.vstep = None if ctrl.velocity_bound is None else ctrl.velocity_bound * ctrl.dt
         self.zeros_n = np.zeros(n)
+        self.damper: Damper | None = None
+        self.rows_qp: RowsQP | None = None
+        if ctrl.collision is not None:
+            self.damper = ctrl._new_damper()
+            self.rows_qp = RowsQP(str(ctrl.solver), n)
         if self.qp is not None:
             self.wx_qp = np.zeros(m) if mode == "joint" else wx
             self.P_buf, self.c_buf = np.empty((n, n)), np.empty(n)
@@ -522,6 +624,10 @@ class _Projection:
         if self.vstep is not None:
             np.maximum(lb, -self.vstep, out=lb)
             np.minimum(ub, self.vstep, out=ub)
+        if self.damper is not None:
+            A, b = self.damper.rows(theta)
+            if b.size and self.rows_qp is not None:
+                return self.rows_qp.solve(P, c, lb, ub, A, b)
         return qp._step(P, c, lb, ub)
 
 
@@ -535,6 +641,7 @@ class _Rollout:
     def __init__(self, ctrl: MultiReferential, q0, target: _Target, steps: int, events, *, timing):
         arm, n = ctrl.arm, ctrl.arm.n
         self.ctrl, self.arm, self.target, self.steps = ctrl, arm, target, steps
+        self.model = arm.model  # one copy for the rollout (Arm.model copies on each access)
         self.switches, self.kicks = events
         self.pose = target.pose
         self.m = 6 if self.pose else 3
@@ -563,10 +670,18 @@ class _Rollout:
         self.hits, self.hit_joints, self.qp_excess = 0, np.zeros(n, dtype=bool), 0.0
         self.converged_step: int | None = None
         self.k = 0
+        self.stop_reason = ""  # why a rollout with collision rows stopped early ("": it did not)
+        self.halvings = 0
 
     def run(self, stop: bool) -> None:
-        """Step from sample 0 until the stop rule holds (``stop``) or ``steps`` are done."""
+        """Step from sample 0 until the stop rule holds (``stop``) or ``steps`` are done.
+
+        With collision rows, also until a step cannot be taken safely (:meth:`_guarded_move`).
+        """
         times, clock = self.times, time.perf_counter
+        damper = self.projection.damper
+        if damper is not None:
+            damper.start(self.theta)
         k = 0
         while True:
             if times is not None:
@@ -579,17 +694,48 @@ class _Rollout:
                 self.converged_step = k
                 if stop:
                     break
-            if k == self.steps:
+            if k == self.steps or self.stop_reason:
                 break
             e, d = self._proposals(k, err_p, err_r)
-            self._move(self.projection.step(J, e, d, self.theta, ratio))
+            if damper is None:
+                self._move(self.projection.step(J, e, d, self.theta, ratio))
+            elif not self._guarded_move(k, J, e, d, ratio):
+                break
             k += 1
             if times is not None:
                 times[k] = clock() - tick
             self.p_prev, self.R_prev = p, self.R
             if k in self.kicks:
+                before = self.theta
                 self._displace(self.kicks[k])
+                if damper is not None and not damper.displaced(self.theta - before, self.theta):
+                    self.stop_reason = f"the perturbation at step {k} moved the arm into contact"
         self.k = k
+
+    def _guarded_move(self, k: int, J, e, d, ratio) -> bool:
+        """Take the projected step if it is proven free, else halve it; False: stopped at sample k.
+
+        The step is the QP's (rows and bounds); one that the damper cannot prove free on the exact
+        model is halved (still within the rows and bounds: they hold at 0) at most
+        :data:`~planner.control.damper.HALVINGS` times. A QP without a verified answer, or a step
+        never proven, stops the rollout at sample k (the arm stays there), and
+        ``stop_reason`` says why.
+        """
+        damper = self.projection.damper
+        assert damper is not None
+        try:
+            step = self.projection.step(J, e, d, self.theta, ratio)
+        except SolverError as exc:
+            self.stop_reason = f"step {k}: {exc}"
+            return False
+        for _ in range(HALVINGS + 1):
+            if damper.admit(self.theta, step):
+                self._move(step)
+                return True
+            step = 0.5 * step
+            self.halvings += 1
+        self.stop_reason = f"step {k}: {damper.unproven}"
+        return False
 
     def _observe(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """Record sample k (θ, θ̇, hand position) and update the hand velocity ẋ from the last step.
@@ -598,7 +744,7 @@ class _Rollout:
         """
         arm = self.arm
         Jfull = pin.computeFrameJacobian(
-            arm.model, arm.data, self.theta, arm.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+            self.model, arm.data, self.theta, arm.frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         )
         M = arm.data.oMf[arm.frame_id]
         self.X[k] = M.translation
@@ -711,8 +857,9 @@ class _Rollout:
         ctrl, arm, qp = self.ctrl, self.arm, self.projection.qp
         dt, converged_step = ctrl.dt, self.converged_step
         switches, kicks = self.switches, self.kicks
+        status = "max_steps" if converged_step is None else "converged"
         info = {
-            "status": "max_steps" if converged_step is None else "converged",
+            "status": "stopped" if self.stop_reason else status,
             "iterations": N - 1,
             "controller": "MultiReferential",
             "arm": arm.name,
@@ -751,4 +898,13 @@ class _Rollout:
             "switches": [[int(s), switches[s].tolist()] for s in sorted(switches)],
             "perturbations": [[int(s), kicks[s].tolist()] for s in sorted(kicks)],
         }
+        damper = self.projection.damper
+        if damper is not None:
+            info["collision"] = {
+                **damper.record(),
+                "halvings": self.halvings,
+                "stopped": bool(self.stop_reason),
+                "stop_reason": self.stop_reason,
+                "qp_row_fallbacks": self.projection.rows_qp.fallbacks if self.projection.rows_qp else 0,
+            }
         return ReachInfo(**info)

@@ -1,0 +1,368 @@
+"""Velocity-damper rows for the projection QP, and the proof that each step stays free.
+
+**The rows** (Faverjon & Tournassoud 1987). For each proxy pair p of a
+:class:`~planner.collision.model.CollisionModel` whose signed distance d_p(θ) [m] is below the
+influence distance d_i, with its exact Jacobian J_p = ∂d_p/∂θ (1, n)
+(:meth:`~planner.collision.model.CollisionModel.signed_distances`), the step Δθ = θ_{t+1} − θ_t
+of the projection satisfies the damper ḋ ≥ −ξ (d − d_s)/(d_i − d_s), linearized at θ_t and
+written per step (ḋ dt ≈ J_p Δθ):
+
+    J_p Δθ ≥ b_p = min(0, −ξ dt (d_p − d_s) / (d_i − d_s))          [m per step]
+
+with ξ [m/s] the approach speed allowed at d_i and d_s [m] the safety distance. The cap at 0
+is where d_p < d_s: the damper would ask the pair to separate (b_p > 0), which Δθ = 0 does not
+satisfy; capped, the row asks only that the pair does not approach, so that **Δθ = 0 satisfies
+every row** and, with θ_t within the limits, every bound (0 ∈ [lb, ub]): the QP is always
+feasible. At most ``rows_per_pair`` rows per exact pair are kept (its nearest proxy pairs).
+
+**The broadphase by travel.** A proxy pair's distance changes no faster than its spheres move:
+a world pair d = φ(c_s) − r_s is 1-Lipschitz in the centre c_s, a self pair
+‖c_s − c_t‖ − r_s − r_t in the centres' relative position. Along any motion the centre moves at
+most w_p Σ_j |Δθ_j| (:func:`pair_speeds`: w_p [m/rad] bounds |∂c/∂θ_j| over every joint that moves
+it and every configuration), so with S the travel Σ_k ‖Δθ_k‖₁ [rad] since the start of the
+rollout and (d⁰_p, S⁰_p) the last evaluation, d_p ≥ d⁰_p − w_p (S − S⁰_p). A pair is evaluated
+again only when this bound can fall below d_i: most pairs are far, and are not touched for many
+steps.
+
+**The proof of a step** (before it is taken). For the straight segment θ_t → θ_t + Δθ of travel
+u = ‖Δθ‖₁: the pairs whose bound stays ≥ d_i over it are free on it; the others are evaluated at
+θ_t + Δθ (d¹) and bounded on the whole segment by
+max((ℓ⁰ + d¹ − U)/2, max(ℓ⁰, d¹) − U), ℓ⁰ the bound at θ_t and U = w_p u (the same rule as the
+certificate's windows, :mod:`planner.collision.certificate`). A proxy bound > the model's margin
+proves its exact pair's clearance > margin there (the spheres contain the shapes). Where the
+proxy cannot (a loose proxy near a surface), the exact pair is measured on the exact geometry at
+both ends (coal's distance − :data:`~planner.collision.exact.DISTANCE_TOL`) and bounded the same
+way with U_e = Σ_j W_ej |Δθ_j|, W the certificate's weights
+(:func:`~planner.collision.certificate.displacement_weights`). A step that is not proven is
+refused: the controller halves it (at most :data:`HALVINGS` times) and then stops. The proof is
+for the straight segment between the samples, the motion a position-controlled arm is
+commanded; the rollout's spline (:meth:`planner.Trajectory.at`) is certified separately
+(:meth:`~planner.collision.model.CollisionModel.certify`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner._checks import MAX_LENGTH, MIN_LENGTH, check_count, check_positive
+from planner._silence import silenced
+from planner.collision.certificate import displacement_weights
+from planner.collision.exact import DISTANCE_TOL
+from planner.errors import InfeasibleProblem, InvalidInput
+
+__all__ = [
+    "Damper",
+    "pair_speeds",
+    "DEFAULT_XI",
+    "DEFAULT_D_INFLUENCE",
+    "DEFAULT_D_SAFE",
+    "DEFAULT_ROWS_PER_PAIR",
+    "HALVINGS",
+]
+
+#: [m/s] ξ: the approach speed the damper allows at the influence distance.
+DEFAULT_XI = 0.3
+#: [m] d_i: proxy pairs closer than this get a row.
+DEFAULT_D_INFLUENCE = 0.08
+#: [m] d_s: the proxy distance the damper approaches and does not cross.
+DEFAULT_D_SAFE = 0.01
+#: Rows kept per exact pair (its nearest proxy pairs).
+DEFAULT_ROWS_PER_PAIR = 3
+#: Times a step that is not proven free is halved before the controller stops.
+HALVINGS = 4
+
+_min, _sum = np.minimum.reduce, np.add.reduce  # without ndarray's Python wrappers (hot loop)
+_NO_ROWS, _NO_RHS = np.zeros((0, 0)), np.zeros(0)
+_NO_ROWS.setflags(write=False)
+_NO_RHS.setflags(write=False)
+
+
+def _sphere_weights(arm, proxy, frame: np.ndarray) -> np.ndarray:
+    """Return R (S, n): R[s, j − 1] ≥ |∂c_s/∂θ_j| for j ≤ m_s = ``frame[s]``, 0 after.
+
+    Revolute j < m: |P_j o_{j+1}| + Σ_{i=j+2}^{m} |o_i| + Σ_{prismatic i ∈ (j, m]} max|θ_i| + |c|
+    (the distance from joint j's axis, P_j = I − u_j u_jᵀ, of a point reached from joint j + 1's
+    origin through the later offsets o_i); j = m: |P_m c|; prismatic j: 1. c is the centre in
+    frame m. As :func:`planner.collision.certificate.displacement_weights`, for points.
+    """
+    joints = arm.joints
+    offsets = np.array([np.linalg.norm(j.placement[:3, 3]) for j in joints])
+    prismatic = np.array([not j.revolute for j in joints])
+    stroke = np.where(prismatic, np.maximum(np.abs(arm.lower), np.abs(arm.upper)), 0.0)
+    eye = np.eye(3)
+    R = np.zeros((len(proxy), arm.n))
+    for s in range(len(proxy)):
+        m, c = int(frame[s]), proxy.centers[s]
+        for j in range(1, m + 1):
+            joint = joints[j - 1]
+            if not joint.revolute:
+                R[s, j - 1] = 1.0
+                continue
+            P = eye - np.outer(joint.axis, joint.axis)
+            if j == m:
+                R[s, j - 1] = float(np.linalg.norm(P @ c))
+                continue
+            R[s, j - 1] = (
+                float(np.linalg.norm(P @ joints[j].placement[:3, 3]))
+                + float(np.sum(offsets[j + 1 : m]))
+                + float(np.sum(stroke[j:m]))
+                + float(np.linalg.norm(c))
+            )
+    return R
+
+
+def pair_speeds(model) -> np.ndarray:
+    """Return w (P,) [m/rad]: how fast each proxy pair's distance can change per radian of travel.
+
+    For proxy pair p, |d_p(θ) − d_p(θ')| ≤ w_p ‖θ − θ'‖₁ along the segment from θ to θ' (module
+    docstring): a world pair (sphere s on frame m, a fixed object) max_{j ≤ m} R[s, j]; a self pair
+    (spheres s, t on frames m_s < m_t) max_{m_s < j ≤ m_t} R[t, j], the motion of t seen from s's
+    frame; 0 for a sphere on the base (m = 0) against the world and for spheres on one frame
+    (those distances never change). R bounds the sphere centres' distances to the joint axes
+    (:func:`_sphere_weights`).
+    """
+    arm = model.arm
+    geometry = arm.geometry
+    proxy = geometry.proxy
+    frame = np.array([geometry.bodies[b].joint for b in proxy.body], dtype=np.int64)
+    R = _sphere_weights(arm, proxy, frame)
+    w = np.zeros(len(model.proxy_pairs))
+    for p, pair in enumerate(model.proxy_pairs):
+        if pair.kind == "world":
+            m = frame[pair.a]
+            w[p] = float(R[pair.a, :m].max()) if m > 0 else 0.0
+        else:
+            s, t = sorted((pair.a, pair.b), key=lambda i: frame[i])
+            lo, hi = frame[s], frame[t]
+            w[p] = float(R[t, lo:hi].max()) if hi > lo else 0.0
+    return w
+
+
+def check_damper(xi, d_influence, d_safe, rows_per_pair) -> tuple[float, float, float, int]:
+    """Validate ξ [m/s], d_i, d_s [m] (0 ≤ d_s < d_i ≤ MAX_LENGTH) and the rows per exact pair.
+
+    None takes the default (:data:`DEFAULT_XI`, :data:`DEFAULT_D_INFLUENCE`,
+    :data:`DEFAULT_D_SAFE`, :data:`DEFAULT_ROWS_PER_PAIR`).
+    """
+    xi = check_positive(DEFAULT_XI if xi is None else xi, "xi [m/s]", min=MIN_LENGTH, max=MAX_LENGTH)
+    d_i = check_positive(
+        DEFAULT_D_INFLUENCE if d_influence is None else d_influence,
+        "d_influence [m]",
+        min=MIN_LENGTH,
+        max=MAX_LENGTH,
+    )
+    d_s = DEFAULT_D_SAFE if d_safe is None else d_safe
+    d_s = check_positive(d_s, "d_safe [m]", min=0.0, max=MAX_LENGTH) if d_s != 0 else 0.0
+    if not d_s < d_i:
+        raise InvalidInput(f"d_safe = {d_s:g} m must be below d_influence = {d_i:g} m")
+    rows = check_count(
+        DEFAULT_ROWS_PER_PAIR if rows_per_pair is None else rows_per_pair, "rows_per_pair", min=1, cap=10_000
+    )
+    return xi, d_i, d_s, rows
+
+
+class Damper:
+    """The damper rows and the step proofs of one rollout (module docstring).
+
+    Parameters
+    ----------
+    model : CollisionModel
+        Of the controller's arm; its ``margin`` [m] is the clearance every step must keep.
+    xi, d_influence, d_safe : float
+        ξ [m/s], d_i, d_s [m] (:func:`check_damper`).
+    rows_per_pair : int
+        Rows kept per exact pair.
+    dt : float
+        [s] The controller's step.
+    speeds, weights : arrays, optional
+        :func:`pair_speeds` (P,) and the exact pairs' displacement weights (E, n) when the
+        controller has them already (they depend on the model only).
+
+    Attributes (the rollout's record, :meth:`record`)
+    ----------
+    evaluations : int
+        Proxy pairs evaluated (distance and Jacobian) over the rollout.
+    exact_checks : int
+        Exact pair distances measured by the step proofs.
+    """
+
+    def __init__(
+        self, model, *, xi, d_influence, d_safe, rows_per_pair, dt, speeds=None, weights=None
+    ) -> None:
+        self.model = model
+        arm = model.arm
+        self.margin = float(model.margin)
+        self.xi, self.d_i, self.d_s, self.rows_per_pair = xi, d_influence, d_safe, rows_per_pair
+        self.gain = xi * dt / (d_influence - d_safe)  # b = −gain (d − d_s), per step
+        self.w = pair_speeds(model) if speeds is None else speeds
+        self.W = displacement_weights(model, arm.lower, arm.upper) if weights is None else weights
+        self.exact_of = np.array([p.pair for p in model.proxy_pairs], dtype=np.int64)
+        P = len(model.proxy_pairs)
+        self.moving = np.flatnonzero(self.w > 0.0)
+        self.n = arm.n
+        self.d0 = np.full(P, np.inf)
+        self.S0 = np.zeros(P)
+        self.J0 = np.zeros((P, arm.n))
+        self.due = np.full(P, np.inf)  # travel at which a pair's bound may reach d_i
+        self.S = 0.0
+        self.exact_now: dict[int, float] = {}  # exact pair → ℓ at θ_t
+        self.kernel = model.kernel
+        self.current = np.zeros(0, dtype=np.int64)  # the pairs evaluated at θ_t, their d
+        self.current_d = np.zeros(0)
+        self.stale = False
+        self.evaluations = self.exact_checks = 0
+        self.active_steps = self.max_rows = 0
+        self.min_distance = math.inf  # smallest proxy distance evaluated
+        self.min_bound = math.inf  # smallest proven clearance bound over the segments
+        self.unproven = ""
+
+    # -- evaluations --------------------------------------------------------------------------
+    def _evaluate(self, q: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(d, J) of the proxy pairs ``idx`` (int32) at q (a checked, contiguous float (n,))."""
+        out = self.kernel.distances(q, idx)
+        if out is None:  # not finite or beyond the bound: the public method says why
+            self.model.signed_distances(q, pairs=idx)
+            raise InvalidInput(f"q: the collision model refused {q.tolist()}")
+        d, J = out
+        self.evaluations += idx.size
+        if d.size:
+            self.min_distance = min(self.min_distance, float(_min(d)))
+        return d, J
+
+    def _store(self, idx: np.ndarray, d: np.ndarray, J: np.ndarray, S: float) -> None:
+        """Record the evaluation (d, J) of pairs ``idx`` at travel S; they are the current set."""
+        self.d0[idx], self.S0[idx], self.J0[idx] = d, S, J
+        self.due[idx] = S + (d - self.d_i) / self.w[idx]
+        self.current, self.current_d = idx, d
+
+    def _exact(self, q: np.ndarray, pairs) -> dict[int, float]:
+        """ℓ_e = coal's distance − DISTANCE_TOL of the exact pairs at q (a proven lower bound)."""
+        exact = self.model.exact
+        with silenced():
+            exact.place(q)
+            out = {int(e): float(exact.distance(int(e))) - DISTANCE_TOL for e in pairs}
+        self.exact_checks += len(out)
+        return out
+
+    # -- the rollout --------------------------------------------------------------------------
+    def start(self, q0: np.ndarray) -> None:
+        """Check that q0 is free on the exact model and evaluate every moving pair there.
+
+        Raises InfeasibleProblem when q0 is in contact (closer than the margin).
+        """
+        if self.model.in_collision(q0):
+            raise InfeasibleProblem(
+                f"q0 is in collision on the exact model (a pair closer than the margin "
+                f"{self.margin:g} m): the controller cannot start there",
+                status="start_in_collision",
+            )
+        idx = self.moving.astype(np.int32)
+        d, J = self._evaluate(q0, idx)
+        self._store(idx, d, J, 0.0)
+
+    def rows(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the damper rows (A (R, n), b (R,)) at θ_t: A Δθ ≥ b (module docstring).
+
+        The pairs that may be within d_i at θ_t are those evaluated there (by the last
+        :meth:`admit`, or :meth:`start`); after a perturbation, the ones it brought in range
+        are evaluated first.
+        """
+        if self.stale:  # a perturbation moved the arm: evaluate what may have come in range
+            S = self.S
+            due = np.flatnonzero(self.due <= S)
+            idx = due.astype(np.int32)
+            d, J = self._evaluate(theta, idx)
+            self._store(due, d, J, S)
+            self.stale = False
+        near = self.current[self.current_d < self.d_i]
+        if near.size == 0:
+            return _NO_ROWS, _NO_RHS
+        if near.size > self.rows_per_pair:
+            e = self.exact_of[near]
+            if np.bincount(e).max() > self.rows_per_pair:  # keep the nearest of each exact pair
+                near = near[np.lexsort((self.d0[near], e))]
+                e = self.exact_of[near]
+                new = np.empty(e.size, dtype=bool)
+                new[0], new[1:] = True, e[1:] != e[:-1]
+                starts = np.flatnonzero(new)
+                rank = np.arange(e.size) - starts[np.cumsum(new) - 1]
+                near = near[rank < self.rows_per_pair]
+        b = self.d0[near] - self.d_s
+        b *= -self.gain
+        np.minimum(b, 0.0, out=b)
+        self.active_steps += 1
+        self.max_rows = max(self.max_rows, int(near.size))
+        return self.J0[near], b
+
+    def admit(self, theta: np.ndarray, step: np.ndarray) -> bool:
+        """Prove the segment θ_t → θ_t + Δθ free on the exact model; if so, take it (the state moves).
+
+        Returns False, with the reason in :attr:`unproven`, when it is not proven.
+        """
+        size = np.abs(step)
+        u = float(_sum(size))
+        S, S1 = self.S, self.S + u
+        q1 = theta + step
+        cand = np.flatnonzero(self.due <= S1)  # the others stay ≥ d_i on the whole segment
+        d1, J1 = self._evaluate(q1, cand.astype(np.int32))
+        w = self.w[cand]
+        lo = self.S0[cand]
+        lo -= S
+        lo *= w
+        lo += self.d0[cand]  # the bound at θ_t: d⁰ − w (S − S⁰)
+        U = w * u
+        seg = np.maximum(0.5 * (lo + d1 - U), np.maximum(lo, d1) - U)
+        least = float(_min(seg)) if seg.size else math.inf
+        bound = min(self.d_i, least)
+        exact_next: dict[int, float] = {}
+        if least <= self.margin:  # the proxy cannot prove these exact pairs: measure them exactly
+            weak = seg <= self.margin
+            bound = min(self.d_i, float(seg[~weak].min(initial=np.inf)))
+            pairs = np.unique(self.exact_of[cand[weak]])
+            missing = [int(e) for e in pairs if int(e) not in self.exact_now]
+            if missing:
+                self.exact_now.update(self._exact(theta, missing))
+            exact_next = self._exact(q1, pairs)
+            for e, U_e in zip(pairs, self.W[pairs] @ size, strict=True):
+                la, lb = self.exact_now[int(e)], exact_next[int(e)]
+                seg_e = max(0.5 * (la + lb - U_e), max(la, lb) - U_e)
+                if not seg_e > self.margin:
+                    names = self.model.pairs[int(e)].names
+                    self.unproven = (
+                        f"no step is proven free: pair {names[0]}–{names[1]} (exact bound "
+                        f"{seg_e * 1e3:.3g} mm over the step, margin {self.margin * 1e3:g} mm)"
+                    )
+                    return False
+                bound = min(bound, seg_e)
+        self.min_bound = min(self.min_bound, bound)
+        self._store(cand, d1, J1, S1)
+        self.S = S1
+        self.exact_now = exact_next
+        return True
+
+    def displaced(self, dq: np.ndarray, theta: np.ndarray) -> bool:
+        """Account for a perturbation Δq (the arm moved to θ); False when θ is in contact."""
+        self.S += float(np.abs(dq).sum())
+        self.exact_now = {}
+        self.stale = True
+        return not self.model.in_collision(theta)
+
+    def record(self) -> dict:
+        """Return the rollout's collision record (see :meth:`MultiReferential.reach`)."""
+        return {
+            "xi": self.xi,
+            "d_influence": self.d_i,
+            "d_safe": self.d_s,
+            "rows_per_pair": self.rows_per_pair,
+            "margin": self.margin,
+            "proxy_pairs": int(self.w.size),
+            "exact_pairs": int(self.W.shape[0]),
+            "active_steps": self.active_steps,
+            "max_rows": self.max_rows,
+            "evaluations": self.evaluations,
+            "exact_checks": self.exact_checks,
+            "min_proxy_distance": None if math.isinf(self.min_distance) else self.min_distance,
+            "min_clearance_bound": None if math.isinf(self.min_bound) else self.min_bound,
+        }
