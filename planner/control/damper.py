@@ -17,22 +17,23 @@ feasible. At most ``rows_per_pair`` rows per exact pair are kept (its nearest pr
 
 **The broadphase by travel.** A proxy pair's distance changes no faster than its spheres move:
 a world pair d = φ(c_s) − r_s is 1-Lipschitz in the centre c_s, a self pair
-‖c_s − c_t‖ − r_s − r_t in the centres' relative position. Along any motion the centre moves at
-most w_p Σ_j |Δθ_j| (:func:`pair_speeds`: w_p [m/rad] bounds |∂c/∂θ_j| over every joint that moves
-it and every configuration), so with S the travel Σ_k ‖Δθ_k‖₁ [rad] since the start of the
-rollout and (d⁰_p, S⁰_p) the last evaluation, d_p ≥ d⁰_p − w_p (S − S⁰_p). A pair is evaluated
-again only when this bound can fall below d_i: most pairs are far, and are not touched for many
-steps.
+‖c_s − c_t‖ − r_s − r_t in the centres' relative position. Along any motion a centre c on frame
+m moves, seen from frame k < m, by at most Σ_{k < j ≤ m} R_j(c) |Δθ_j| (:func:`sphere_weights`:
+R_j(c) [m/rad] bounds c's distance from joint j's axis over every configuration). With the
+accumulated bounds a_p = Σ_steps of that sum for pair p (k = 0 for a world pair, the other
+sphere's frame for a self pair; :func:`pair_keys`) and (d⁰_p, a⁰_p) the last evaluation,
+d_p ≥ d⁰_p − (a_p − a⁰_p). A pair is evaluated again only when this bound can fall below d_i:
+most pairs are far, and are not touched for many steps.
 
-**The proof of a step** (before it is taken). For the straight segment θ_t → θ_t + Δθ of travel
-u = ‖Δθ‖₁: the pairs whose bound stays ≥ d_i over it are free on it; the others are evaluated at
-θ_t + Δθ (d¹) and bounded on the whole segment by
-max((ℓ⁰ + d¹ − U)/2, max(ℓ⁰, d¹) − U), ℓ⁰ the bound at θ_t and U = w_p u (the same rule as the
-certificate's windows, :mod:`planner.collision.certificate`). A proxy bound > the model's margin
-proves its exact pair's clearance > margin there (the spheres contain the shapes). Where the
-proxy cannot (a loose proxy near a surface), the exact pair is measured on the exact geometry at
-both ends (coal's distance − :data:`~planner.collision.exact.DISTANCE_TOL`) and bounded the same
-way with U_e = Σ_j W_ej |Δθ_j|, W the certificate's weights
+**The proof of a step** (before it is taken). For the straight segment θ_t → θ_t + Δθ: the pairs
+whose bound stays ≥ d_i over it are free on it; the others are evaluated at θ_t + Δθ (d¹) and
+bounded on the whole segment by max((ℓ⁰ + d¹ − U)/2, max(ℓ⁰, d¹) − U), ℓ⁰ the bound at θ_t and U
+the pair's displacement bound over the step (the same rule as the certificate's windows,
+:mod:`planner.collision.certificate`). A proxy bound > the model's margin for every proxy pair of
+an exact pair proves that pair's clearance > margin there (the spheres contain the shapes). Where
+the proxy cannot (a loose proxy near a surface), the exact pair is measured on the exact geometry
+at both ends (coal's distance − :data:`~planner.collision.exact.DISTANCE_TOL`) and bounded the
+same way with U_e = Σ_j W_ej |Δθ_j|, W the certificate's weights
 (:func:`~planner.collision.certificate.displacement_weights`). A step that is not proven is
 refused: the controller halves it (at most :data:`HALVINGS` times) and then stops. The proof is
 for the straight segment between the samples, the motion a position-controlled arm is
@@ -54,7 +55,9 @@ from planner.errors import InfeasibleProblem, InvalidInput
 
 __all__ = [
     "Damper",
-    "pair_speeds",
+    "sphere_weights",
+    "pair_keys",
+    "displacements",
     "DEFAULT_XI",
     "DEFAULT_D_INFLUENCE",
     "DEFAULT_D_SAFE",
@@ -79,14 +82,17 @@ _NO_ROWS.setflags(write=False)
 _NO_RHS.setflags(write=False)
 
 
-def _sphere_weights(arm, proxy, frame: np.ndarray) -> np.ndarray:
-    """Return R (S, n): R[s, j − 1] ≥ |∂c_s/∂θ_j| for j ≤ m_s = ``frame[s]``, 0 after.
+def sphere_weights(arm) -> np.ndarray:
+    """Return R (S, n) [m/rad]: R[s, j − 1] ≥ |∂c_s/∂θ_j| for joints j ≤ m_s, 0 for j > m_s.
 
-    Revolute j < m: |P_j o_{j+1}| + Σ_{i=j+2}^{m} |o_i| + Σ_{prismatic i ∈ (j, m]} max|θ_i| + |c|
-    (the distance from joint j's axis, P_j = I − u_j u_jᵀ, of a point reached from joint j + 1's
-    origin through the later offsets o_i); j = m: |P_m c|; prismatic j: 1. c is the centre in
-    frame m. As :func:`planner.collision.certificate.displacement_weights`, for points.
+    For each sphere centre c_s of ``arm.geometry.proxy`` on the frame m_s of its body, at every
+    configuration: revolute j < m: |P_j o_{j+1}| + Σ_{i=j+2}^{m} |o_i| + Σ_{prismatic i ∈ (j, m]}
+    max|θ_i| + |c| (the distance from joint j's axis, P_j = I − u_j u_jᵀ, of a point reached from
+    joint j + 1's origin through the later offsets o_i, c in frame m); j = m: |P_m c|; prismatic
+    j: 1 [m/m]. The rule of :func:`planner.collision.certificate.displacement_weights`, for points.
     """
+    geometry = arm.geometry
+    proxy = geometry.proxy
     joints = arm.joints
     offsets = np.array([np.linalg.norm(j.placement[:3, 3]) for j in joints])
     prismatic = np.array([not j.revolute for j in joints])
@@ -94,7 +100,7 @@ def _sphere_weights(arm, proxy, frame: np.ndarray) -> np.ndarray:
     eye = np.eye(3)
     R = np.zeros((len(proxy), arm.n))
     for s in range(len(proxy)):
-        m, c = int(frame[s]), proxy.centers[s]
+        m, c = geometry.bodies[int(proxy.body[s])].joint, proxy.centers[s]
         for j in range(1, m + 1):
             joint = joints[j - 1]
             if not joint.revolute:
@@ -113,31 +119,35 @@ def _sphere_weights(arm, proxy, frame: np.ndarray) -> np.ndarray:
     return R
 
 
-def pair_speeds(model) -> np.ndarray:
-    """Return w (P,) [m/rad]: how fast each proxy pair's distance can change per radian of travel.
+def pair_keys(model) -> np.ndarray:
+    """Return key (P,): for each proxy pair, the flat index t·(n + 1) + k into :func:`displacements`.
 
-    For proxy pair p, |d_p(θ) − d_p(θ')| ≤ w_p ‖θ − θ'‖₁ along the segment from θ to θ' (module
-    docstring): a world pair (sphere s on frame m, a fixed object) max_{j ≤ m} R[s, j]; a self pair
-    (spheres s, t on frames m_s < m_t) max_{m_s < j ≤ m_t} R[t, j], the motion of t seen from s's
-    frame; 0 for a sphere on the base (m = 0) against the world and for spheres on one frame
-    (those distances never change). R bounds the sphere centres' distances to the joint axes
-    (:func:`_sphere_weights`).
+    The moving sphere t and the frame k it is seen from: a world pair (sphere s on frame m, a
+    fixed object) t = s, k = 0; a self pair (spheres on frames m_s ≤ m_t) t the later one, k = m_s.
+    The pair's distance changes by at most D[t, k] = Σ_{k < j ≤ m_t} R[t, j − 1] |Δθ_j| over a
+    segment Δθ (0 for a sphere on the base against the world, and for spheres on one frame).
     """
-    arm = model.arm
-    geometry = arm.geometry
-    proxy = geometry.proxy
-    frame = np.array([geometry.bodies[b].joint for b in proxy.body], dtype=np.int64)
-    R = _sphere_weights(arm, proxy, frame)
-    w = np.zeros(len(model.proxy_pairs))
+    geometry = model.arm.geometry
+    frame = np.array([geometry.bodies[int(b)].joint for b in geometry.proxy.body], dtype=np.int64)
+    n1 = model.arm.n + 1
+    key = np.empty(len(model.proxy_pairs), dtype=np.int64)
     for p, pair in enumerate(model.proxy_pairs):
         if pair.kind == "world":
-            m = frame[pair.a]
-            w[p] = float(R[pair.a, :m].max()) if m > 0 else 0.0
+            key[p] = pair.a * n1
         else:
             s, t = sorted((pair.a, pair.b), key=lambda i: frame[i])
-            lo, hi = frame[s], frame[t]
-            w[p] = float(R[t, lo:hi].max()) if hi > lo else 0.0
-    return w
+            key[p] = t * n1 + frame[s]
+    return key
+
+
+def displacements(R: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """Return D (S, n + 1): D[t, k] = Σ_{j > k} R[t, j − 1] size_j, the bounds of :func:`pair_keys`.
+
+    ``size`` (n,) = |Δθ| [rad] of a segment; D[:, n] = 0.
+    """
+    D = np.zeros((R.shape[0], R.shape[1] + 1))
+    np.cumsum((R * size)[:, ::-1], axis=1, out=D[:, -2::-1])
+    return D
 
 
 def check_damper(xi, d_influence, d_safe, rows_per_pair) -> tuple[float, float, float, int]:
@@ -176,42 +186,48 @@ class Damper:
         Rows kept per exact pair.
     dt : float
         [s] The controller's step.
-    speeds, weights : arrays, optional
-        :func:`pair_speeds` (P,) and the exact pairs' displacement weights (E, n) when the
-        controller has them already (they depend on the model only).
+    weights : tuple, optional
+        (:func:`sphere_weights`, :func:`pair_keys`, the exact pairs' displacement weights (E, n))
+        when the controller has them already (they depend on the model only).
 
-    Attributes (the rollout's record, :meth:`record`)
+    Attributes
     ----------
     evaluations : int
         Proxy pairs evaluated (distance and Jacobian) over the rollout.
     exact_checks : int
         Exact pair distances measured by the step proofs.
+    unproven : str
+        Why the last refused step was not proven free.
     """
 
-    def __init__(
-        self, model, *, xi, d_influence, d_safe, rows_per_pair, dt, speeds=None, weights=None
-    ) -> None:
+    def __init__(self, model, *, xi, d_influence, d_safe, rows_per_pair, dt, weights=None) -> None:
         self.model = model
         arm = model.arm
         self.margin = float(model.margin)
         self.xi, self.d_i, self.d_s, self.rows_per_pair = xi, d_influence, d_safe, rows_per_pair
         self.gain = xi * dt / (d_influence - d_safe)  # b = −gain (d − d_s), per step
-        self.w = pair_speeds(model) if speeds is None else speeds
-        self.W = displacement_weights(model, arm.lower, arm.upper) if weights is None else weights
+        if weights is None:
+            weights = (
+                sphere_weights(arm),
+                pair_keys(model),
+                displacement_weights(model, arm.lower, arm.upper),
+            )
+        self.R, self.key, self.W = weights
         self.exact_of = np.array([p.pair for p in model.proxy_pairs], dtype=np.int64)
         P = len(model.proxy_pairs)
-        self.moving = np.flatnonzero(self.w > 0.0)
+        moves = np.zeros(self.R.shape[0] * (arm.n + 1), dtype=bool)
+        moves[: moves.size] = displacements(self.R, np.ones(arm.n)).ravel() > 0.0
+        self.moving = np.flatnonzero(moves[self.key])  # pairs whose distance can change
         self.n = arm.n
-        self.d0 = np.full(P, np.inf)
-        self.S0 = np.zeros(P)
-        self.J0 = np.zeros((P, arm.n))
-        self.due = np.full(P, np.inf)  # travel at which a pair's bound may reach d_i
-        self.S = 0.0
-        self.exact_now: dict[int, float] = {}  # exact pair → ℓ at θ_t
         self.kernel = model.kernel
-        self.current = np.zeros(0, dtype=np.int64)  # the pairs evaluated at θ_t, their d
+        self.acc = np.zeros(self.R.shape[0] * (arm.n + 1))  # accumulated bounds, flat (S·(n + 1),)
+        self.d0 = np.full(P, np.inf)
+        self.due = np.full(P, np.inf)  # a_p at which the pair's bound may reach d_i: a⁰ + d⁰ − d_i
+        self.current = np.zeros(0, dtype=np.int64)  # the pairs evaluated at θ_t, their d and J
         self.current_d = np.zeros(0)
+        self.current_J = np.zeros((0, arm.n))
         self.stale = False
+        self.exact_now: dict[int, float] = {}  # exact pair → ℓ at θ_t
         self.evaluations = self.exact_checks = 0
         self.active_steps = self.max_rows = 0
         self.min_distance = math.inf  # smallest proxy distance evaluated
@@ -220,8 +236,8 @@ class Damper:
 
     # -- evaluations --------------------------------------------------------------------------
     def _evaluate(self, q: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(d, J) of the proxy pairs ``idx`` (int32) at q (a checked, contiguous float (n,))."""
-        out = self.kernel.distances(q, idx)
+        """(d, J) of the proxy pairs ``idx`` at q (a checked, contiguous float (n,))."""
+        out = self.kernel.distances(q, idx.astype(np.int32))
         if out is None:  # not finite or beyond the bound: the public method says why
             self.model.signed_distances(q, pairs=idx)
             raise InvalidInput(f"q: the collision model refused {q.tolist()}")
@@ -231,11 +247,13 @@ class Damper:
             self.min_distance = min(self.min_distance, float(_min(d)))
         return d, J
 
-    def _store(self, idx: np.ndarray, d: np.ndarray, J: np.ndarray, S: float) -> None:
-        """Record the evaluation (d, J) of pairs ``idx`` at travel S; they are the current set."""
-        self.d0[idx], self.S0[idx], self.J0[idx] = d, S, J
-        self.due[idx] = S + (d - self.d_i) / self.w[idx]
-        self.current, self.current_d = idx, d
+    def _store(self, idx: np.ndarray, d: np.ndarray, J: np.ndarray, a: np.ndarray) -> None:
+        """Record the evaluation (d, J) of pairs ``idx`` at accumulated bounds a; the current set."""
+        self.d0[idx] = d
+        due = a + d
+        due -= self.d_i
+        self.due[idx] = due
+        self.current, self.current_d, self.current_J = idx, d, J
 
     def _exact(self, q: np.ndarray, pairs) -> dict[int, float]:
         """ℓ_e = coal's distance − DISTANCE_TOL of the exact pairs at q (a proven lower bound)."""
@@ -258,9 +276,9 @@ class Damper:
                 f"{self.margin:g} m): the controller cannot start there",
                 status="start_in_collision",
             )
-        idx = self.moving.astype(np.int32)
+        idx = self.moving
         d, J = self._evaluate(q0, idx)
-        self._store(idx, d, J, 0.0)
+        self._store(idx, d, J, self.acc[self.key[idx]])
 
     def rows(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return the damper rows (A (R, n), b (R,)) at θ_t: A Δθ ≥ b (module docstring).
@@ -270,31 +288,31 @@ class Damper:
         are evaluated first.
         """
         if self.stale:  # a perturbation moved the arm: evaluate what may have come in range
-            S = self.S
-            due = np.flatnonzero(self.due <= S)
-            idx = due.astype(np.int32)
-            d, J = self._evaluate(theta, idx)
-            self._store(due, d, J, S)
+            a = self.acc[self.key]
+            due = np.flatnonzero(a >= self.due)
+            d, J = self._evaluate(theta, due)
+            self._store(due, d, J, a[due])
             self.stale = False
-        near = self.current[self.current_d < self.d_i]
+        d = self.current_d
+        near = np.flatnonzero(d < self.d_i)  # positions in the current set
         if near.size == 0:
             return _NO_ROWS, _NO_RHS
         if near.size > self.rows_per_pair:
-            e = self.exact_of[near]
+            e = self.exact_of[self.current[near]]
             if np.bincount(e).max() > self.rows_per_pair:  # keep the nearest of each exact pair
-                near = near[np.lexsort((self.d0[near], e))]
-                e = self.exact_of[near]
+                order = np.lexsort((d[near], e))
+                near, e = near[order], e[order]
                 new = np.empty(e.size, dtype=bool)
                 new[0], new[1:] = True, e[1:] != e[:-1]
                 starts = np.flatnonzero(new)
                 rank = np.arange(e.size) - starts[np.cumsum(new) - 1]
                 near = near[rank < self.rows_per_pair]
-        b = self.d0[near] - self.d_s
+        b = d[near] - self.d_s
         b *= -self.gain
         np.minimum(b, 0.0, out=b)
         self.active_steps += 1
         self.max_rows = max(self.max_rows, int(near.size))
-        return self.J0[near], b
+        return self.current_J[near], b
 
     def admit(self, theta: np.ndarray, step: np.ndarray) -> bool:
         """Prove the segment θ_t → θ_t + Δθ free on the exact model; if so, take it (the state moves).
@@ -302,17 +320,17 @@ class Damper:
         Returns False, with the reason in :attr:`unproven`, when it is not proven.
         """
         size = np.abs(step)
-        u = float(_sum(size))
-        S, S1 = self.S, self.S + u
+        D = displacements(self.R, size).ravel()
+        acc1 = self.acc + D
+        a1 = acc1[self.key]
+        cand = np.flatnonzero(a1 >= self.due)  # the others stay ≥ d_i on the whole segment
         q1 = theta + step
-        cand = np.flatnonzero(self.due <= S1)  # the others stay ≥ d_i on the whole segment
-        d1, J1 = self._evaluate(q1, cand.astype(np.int32))
-        w = self.w[cand]
-        lo = self.S0[cand]
-        lo -= S
-        lo *= w
-        lo += self.d0[cand]  # the bound at θ_t: d⁰ − w (S − S⁰)
-        U = w * u
+        d1, J1 = self._evaluate(q1, cand)
+        a1 = a1[cand]
+        U = D[self.key[cand]]
+        lo = self.due[cand] + self.d_i  # the bound at θ_t: d⁰ − (a − a⁰) = due + d_i − a, a = a¹ − U
+        lo += U
+        lo -= a1
         seg = np.maximum(0.5 * (lo + d1 - U), np.maximum(lo, d1) - U)
         least = float(_min(seg)) if seg.size else math.inf
         bound = min(self.d_i, least)
@@ -337,14 +355,14 @@ class Damper:
                     return False
                 bound = min(bound, seg_e)
         self.min_bound = min(self.min_bound, bound)
-        self._store(cand, d1, J1, S1)
-        self.S = S1
+        self.acc = acc1
+        self._store(cand, d1, J1, a1)
         self.exact_now = exact_next
         return True
 
     def displaced(self, dq: np.ndarray, theta: np.ndarray) -> bool:
         """Account for a perturbation Δq (the arm moved to θ); False when θ is in contact."""
-        self.S += float(np.abs(dq).sum())
+        self.acc = self.acc + displacements(self.R, np.abs(dq)).ravel()
         self.exact_now = {}
         self.stale = True
         return not self.model.in_collision(theta)
@@ -357,7 +375,7 @@ class Damper:
             "d_safe": self.d_s,
             "rows_per_pair": self.rows_per_pair,
             "margin": self.margin,
-            "proxy_pairs": int(self.w.size),
+            "proxy_pairs": int(self.key.size),
             "exact_pairs": int(self.W.shape[0]),
             "active_steps": self.active_steps,
             "max_rows": self.max_rows,

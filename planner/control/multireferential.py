@@ -100,7 +100,7 @@ from planner._checks import (
     show,
 )
 from planner._silence import silenced
-from planner.control.damper import HALVINGS, Damper, check_damper, pair_speeds
+from planner.control.damper import HALVINGS, Damper, check_damper, pair_keys, sphere_weights
 from planner.control.projection import _closed_form_step
 from planner.control.qp import DEFAULT_SOLVER, _qp_problem, check_solver, make_qp
 from planner.control.qp_rows import ROW_SOLVERS, RowsQP
@@ -338,8 +338,7 @@ class MultiReferential:
                 f"solver {self.solver!r} cannot take collision rows: choose one of {list(ROW_SOLVERS)}"
             )
         self.damper_options = check_damper(*options)
-        self._speeds: np.ndarray | None = None
-        self._weights: np.ndarray | None = None
+        self._weights: tuple | None = None
         return model
 
     def _new_damper(self) -> Damper:
@@ -347,20 +346,13 @@ class MultiReferential:
         from planner.collision.certificate import displacement_weights
 
         model, arm = self.collision, self.arm
-        if self._speeds is None:
-            self._speeds = pair_speeds(model)
-            self._weights = displacement_weights(model, arm.lower, arm.upper)
+        if self._weights is None:
+            W = displacement_weights(model, arm.lower, arm.upper)
+            self._weights = (sphere_weights(arm), pair_keys(model), W)
         assert self.damper_options is not None
         xi, d_i, d_s, rows = self.damper_options
         return Damper(
-            model,
-            xi=xi,
-            d_influence=d_i,
-            d_safe=d_s,
-            rows_per_pair=rows,
-            dt=self.dt,
-            speeds=self._speeds,
-            weights=self._weights,
+            model, xi=xi, d_influence=d_i, d_safe=d_s, rows_per_pair=rows, dt=self.dt, weights=self._weights
         )
 
     def _velocity_bound(self, value) -> np.ndarray:
