@@ -10,7 +10,10 @@ the set of coal pairs between their shapes.
 
 Contact means "distance < margin": every coal collision request carries the margin as its
 ``security_margin``. Distances come from coal's ``computeDistance`` (negative in penetration
-for convex pairs; coal's own tolerance, GJK to ``GJK_TOLERANCE``).
+for convex pairs), GJK run to a relative tolerance :data:`GJK_TOLERANCE` (the returned distance
+d is within GJK_TOLERANCE·d of the truth): the lower bounds of
+:meth:`~planner.collision.CollisionModel.pair_lower_bounds` subtract :data:`DISTANCE_TOL`, more
+than that for any distance below 1 km.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from planner.collision.shapes import Shape
 
 __all__ = ["ExactModel", "coal_geometry", "GJK_TOLERANCE", "DISTANCE_TOL"]
 
-#: coal's GJK / EPA tolerance [m] set on every request.
+#: coal's GJK (relative) and EPA tolerance, set on every request.
 GJK_TOLERANCE = 1e-9
 #: [m] what an exact distance may exceed the truth by: the lower bounds subtract it.
 DISTANCE_TOL = 1e-6
@@ -113,16 +116,18 @@ class ExactModel:
             self.ranges.append(range(start, count))
         self.geometry_model = gm
         self.geometry_data = pin.GeometryData(gm)
+        for req in [*self.geometry_data.collisionRequests, *self.geometry_data.distanceRequests]:
+            # GJK stops when ‖v‖² − v·w ≤ GJK_TOLERANCE ‖v‖² (v the nearest point of its simplex,
+            # w the support point along −v): the true distance is then ≥ (1 − GJK_TOLERANCE)·‖v‖.
+            # (coal 3.0.3's absolute duality-gap criterion is not safe: it returned 143 µm for two
+            # touching Panda links with a tolerance of 1e-6.)
+            req.gjk_convergence_criterion = coal.GJKConvergenceCriterion.Default
+            req.gjk_convergence_criterion_type = coal.GJKConvergenceCriterionType.Relative
+            req.gjk_tolerance = GJK_TOLERANCE
+            req.epa_tolerance = GJK_TOLERANCE
         for req in self.geometry_data.collisionRequests:
             req.security_margin = float(margin)
-            req.gjk_tolerance = GJK_TOLERANCE
-            req.epa_tolerance = GJK_TOLERANCE
             req.enable_contact = False
-        for req in self.geometry_data.distanceRequests:
-            req.gjk_tolerance = GJK_TOLERANCE
-            req.epa_tolerance = GJK_TOLERANCE
-            req.enable_nearest_points = False
-        self._coal_version = coal.__version__
 
     def place(self, q: np.ndarray) -> None:
         """Place every geometry at configuration q (n,) (checked by the caller)."""
