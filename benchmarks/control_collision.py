@@ -1,0 +1,264 @@
+"""VITE with velocity-damper collision rows: step time, contacts, limits, clearance.
+
+Run:  python benchmarks/control_collision.py [--steps 10000] [--seed 7]
+
+Workload: the Franka Panda of the MotionBenchMaker data copied into ``tests/data/mbm``
+(URDF, SRDF, the spherized URDF completed to the fitted proxy) in the ``bookshelf_small``
+scene 1 (boards and the shelf's sides: a cluttered scene), ``hybrid-jla`` mode, QP
+projection on DAQP, the smooth GO signal, from the MBM requests' start. One rollout of
+``--steps`` samples without early stop, a new random hand target every 250 steps (FK of a
+uniform in-limit configuration whose hand lies in the shelf's box, so that many targets are
+behind a board or inside a compartment).
+
+Rows, all in this one run on this machine:
+
+* **QP + collision rows** (``MultiReferential(..., projection="qp", collision=cm)``): each
+  step = FK + Jacobian + both VITEs + the damper rows (the proxy pairs the travel bound
+  cannot clear, evaluated with their exact Jacobians) + the QP with rows and bounds + the
+  proof of the step on the exact model (``timing=True``: the controller's own per-step
+  clock);
+* **QP without rows**, the same targets: the same controller blind to the obstacles (the
+  cost of the rows is the difference);
+* **pink** 4.4 (where pin-pink installs): ``Configuration.update`` + ``solve_ik`` (a
+  ``FrameTask`` on the hand position, gain 0.03 per step as in benchmarks/control.py,
+  ``ConfigurationLimit``, DAQP through qpsolvers) with ``SelfCollisionBarrier`` over the
+  same exact pairs (the Pinocchio GeometryModel of benchmarks/collision.py: the arm's meshes
+  as convex hulls, the scene's primitives on the world frame, the pairs of the model; pink's
+  barrier is for smooth convex shapes) + integration, timed step by step. mink's
+  ``CollisionAvoidanceLimit`` needs MuJoCo and a MuJoCo model of this Panda: not run.
+
+Per row: step time median / mean / 90th percentile [µs] (wall clock), the mean CPU time
+per step (``time.thread_time`` over the whole rollout, sample recording included: less
+inflated by other jobs than the wall clock), the steps taken, **steps in
+contact** (the exact model, ``CollisionModel.in_collision_batch``, at 10 points of every
+straight segment between samples: 10 × steps configurations), **limit violations** (samples
+beyond a position limit or a velocity limit), the smallest exact clearance measured at the
+samples (``CollisionModel.clearance``, every 10th sample), the targets reached (the hand
+within 1 mm of the target at some sample before the next switch), the damper record (steps with a
+row, proxy-pair evaluations per step, exact distances measured) and the status.
+
+Second table: where the time of a step with rows goes, from a second rollout with the same
+targets whose ``Damper.rows`` (the rows), ``RowsQP.solve`` (the QP with rows, verified) and
+``Damper.admit`` (the proof of the step) are wrapped by a timer: median and mean per call,
+calls (the wrapping adds ~1 µs per call).
+
+Prints Markdown tables (copied to benchmarks/control_collision.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import logging
+import platform
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+import planner as pl
+from planner.collision import Scene
+from planner.collision.model import CollisionModel
+from planner.control import MultiReferential
+from planner.control.damper import Damper
+from planner.control.qp_rows import RowsQP
+
+DATA = Path(__file__).resolve().parent.parent / "tests" / "data" / "mbm" / "panda"
+READY = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])  # the MBM requests' start
+EVERY = 250  # steps between target switches
+
+
+def _panda():
+    return pl.robots.from_urdf(
+        DATA / "panda.urdf", tip="panda_hand", srdf=DATA / "panda.srdf", spheres=DATA / "panda_spherized.urdf"
+    )
+
+
+def _targets(arm, steps: int, seed: int) -> list[np.ndarray]:
+    """Hand positions of uniform in-limit configurations whose hand is in the shelf's box."""
+    rng = np.random.default_rng(seed)
+    out: list[np.ndarray] = []
+    while len(out) < steps // EVERY + 1:
+        p = arm.position(rng.uniform(arm.lower, arm.upper))
+        if 0.0 < p[0] < 1.0 and -1.2 < p[1] < -0.4 and 0.15 < p[2] < 0.65:
+            out.append(p)
+    return out
+
+
+def _segments(Q: np.ndarray, points: int = 10) -> np.ndarray:
+    """Every sample of Q (N, n) and ``points`` − 1 points inside each straight segment."""
+    s = np.arange(points)[:, None, None] / points
+    inner = Q[:-1][None] + s * np.diff(Q, axis=0)[None]
+    return np.vstack([inner.reshape(-1, Q.shape[1]), Q[-1:]])
+
+
+def _outcome(arm, cm, traj_q: np.ndarray, traj_qd: np.ndarray, targets, steps: int) -> dict:
+    """Contacts (exact, resampled), limit violations, min clearance, targets reached."""
+    contacts = np.asarray(cm.in_collision_batch(_segments(traj_q))).reshape(-1)
+    inner = contacts[:-1].reshape(10, -1)  # [point, segment]
+    position = np.any((traj_q < arm.lower) | (traj_q > arm.upper), axis=1)
+    velocity = np.any(np.abs(traj_qd) > arm.v_max * (1 + 1e-9), axis=1)
+    hand = np.array([arm.position(q) for q in traj_q])
+    reached = 0
+    for k in range(len(targets)):
+        window = hand[EVERY * k : min(EVERY * (k + 1), steps) + 1]
+        if len(window) and np.min(np.linalg.norm(window - targets[k], axis=1)) <= 1e-3:
+            reached += 1
+    return {
+        "contact": int(np.count_nonzero(inner.any(axis=0))) + int(contacts[-1]),
+        "limits": int(np.count_nonzero(position | velocity)),
+        "clearance": min(cm.clearance(q) for q in traj_q[::10]),
+        "reached": f"{reached}/{sum(EVERY * k < steps for k in range(len(targets)))}",
+    }
+
+
+def _run(arm, cm, targets, steps: int, rows: bool) -> dict:
+    ctrl = MultiReferential(
+        arm, "hybrid-jla", projection="qp", solver="daqp", go="smooth", collision=cm if rows else None
+    )
+    switches = [(EVERY * k, targets[k]) for k in range(1, len(targets)) if EVERY * k < steps]
+    clock = time.thread_time()
+    traj = ctrl.reach(READY, targets[0], steps=steps, switches=switches, stop=False, timing=True)
+    cpu = (time.thread_time() - clock) / max(len(traj) - 1, 1) * 1e6
+    step = traj.extras["step_time"][1:] * 1e6
+    record = traj.info.get("collision") or {}
+    return {
+        "row": "QP (daqp) + collision rows" if rows else "QP (daqp), no rows",
+        "median": float(np.median(step)),
+        "mean": float(np.mean(step)),
+        "p90": float(np.percentile(step, 90)),
+        "steps": len(traj) - 1,
+        **_outcome(arm, cm, traj.q, traj.qd, targets, steps),
+        "active": record.get("active_steps"),
+        "evaluations": None if not record else record["evaluations"] / max(len(traj) - 1, 1),
+        "exact": record.get("exact_checks"),
+        "status": traj.info["status"],
+        "cpu": cpu,
+    }
+
+
+def _pink(arm, cm, targets, steps: int) -> dict | None:
+    """Run pink's FrameTask + ConfigurationLimit + SelfCollisionBarrier over the exact pairs."""
+    try:
+        import pink
+        from pink.barriers import SelfCollisionBarrier
+        from pink.limits import ConfigurationLimit
+        from pink.tasks import FrameTask
+    except ImportError:
+        return None
+    spec = importlib.util.spec_from_file_location("bench_collision", Path(__file__).parent / "collision.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    model, data, g, gd = module.peer_model(cm, "hull")
+    barrier = SelfCollisionBarrier(n_collision_pairs=len(g.collisionPairs), d_min=0.01)
+    limits = [ConfigurationLimit(model)]
+    task = FrameTask(arm.tip, position_cost=1.0, orientation_cost=0.0, gain=0.03)
+    q, dt = READY.copy(), 0.01
+    configuration = pink.Configuration(model, data, q, collision_model=g, collision_data=gd)
+    Q, V, times = [q.copy()], [np.zeros(arm.n)], []
+    cpu = time.thread_time()
+    for k in range(steps):
+        if k % EVERY == 0:
+            task.set_target(pin.SE3(np.eye(3), targets[k // EVERY]))
+        t0 = time.perf_counter()
+        configuration.update(q)
+        v = pink.solve_ik(
+            configuration, [task], dt, solver="daqp", limits=limits, barriers=[barrier], safety_break=False
+        )
+        q = pin.integrate(model, q, v * dt)
+        times.append(time.perf_counter() - t0)
+        Q.append(q.copy())
+        V.append(v)
+    cpu = (time.thread_time() - cpu) / steps * 1e6
+    step = np.array(times) * 1e6
+    return {
+        "row": "pink SelfCollisionBarrier (daqp)",
+        "median": float(np.median(step)),
+        "mean": float(np.mean(step)),
+        "p90": float(np.percentile(step, 90)),
+        "cpu": cpu,
+        "steps": steps,
+        **_outcome(arm, cm, np.array(Q), np.array(V), targets, steps),
+        "active": None,
+        "evaluations": None,
+        "exact": None,
+        "status": "",
+    }
+
+
+def _breakdown(arm, cm, targets, steps: int) -> dict:
+    """Median and mean wall time [µs] and calls of the rows, the QP with rows and the proof."""
+    spent: dict[str, list[float]] = {"Damper.rows": [], "RowsQP.solve": [], "Damper.admit": []}
+    originals = {"Damper.rows": Damper.rows, "RowsQP.solve": RowsQP.solve, "Damper.admit": Damper.admit}
+
+    def timed(name, fn):
+        def wrapper(*args, **kwargs):
+            t0 = time.perf_counter()
+            out = fn(*args, **kwargs)
+            spent[name].append(time.perf_counter() - t0)
+            return out
+
+        return wrapper
+
+    Damper.rows = timed("Damper.rows", Damper.rows)  # type: ignore[method-assign]
+    RowsQP.solve = timed("RowsQP.solve", RowsQP.solve)  # type: ignore[method-assign]
+    Damper.admit = timed("Damper.admit", Damper.admit)  # type: ignore[method-assign]
+    try:
+        _run(arm, cm, targets, steps, True)
+    finally:
+        Damper.rows, RowsQP.solve, Damper.admit = originals.values()  # type: ignore[method-assign]
+    return {k: (np.median(v) * 1e6, np.mean(v) * 1e6, len(v)) for k, v in spent.items() if v}
+
+
+def main() -> None:
+    """Run the workload and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=10_000)
+    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--pink-steps", type=int, default=1000, help="pink's rollout (~65 ms a step)")
+    args = parser.parse_args()
+    arm = _panda()
+    cm = CollisionModel(
+        arm, Scene.from_moveit(DATA / "problems" / "bookshelf_small_panda" / "scene0001.yaml")
+    )
+    targets = _targets(arm, args.steps, args.seed)
+    cm.in_collision(READY)  # compile and warm the kernels outside the timed runs
+    rows = [_run(arm, cm, targets, args.steps, rows) for rows in (True, False)]
+    warnings.simplefilter("ignore")  # qpsolvers' notes inside pink
+    logging.disable(logging.WARNING)  # pink logs each configuration outside the limits
+    peer = _pink(arm, cm, targets, min(args.pink_steps, args.steps))
+    if peer is None:
+        print("pin-pink is not installed: no pink row\n")
+    else:
+        rows.append(peer)
+    print(
+        f"Panda, bookshelf_small scene 1 ({len(cm.proxy_pairs)} proxy pairs, {len(cm.pairs)} exact "
+        f"pairs), hybrid-jla, {args.steps} steps, a target every {EVERY}; {platform.machine()}, "
+        f"Python {platform.python_version()}\n"
+    )
+    print(
+        "| controller | step median [µs] | step mean [µs] | step p90 [µs] | CPU / step [µs] | steps "
+        "| steps in contact (exact, 10 points per segment) | limit violations | min exact clearance [m] "
+        "| targets reached | steps with a row | pair evaluations / step | exact distances | status |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    for r in rows:
+        evals = "" if r["evaluations"] is None else f"{r['evaluations']:.0f}"
+        print(
+            f"| {r['row']} | {r['median']:.1f} | {r['mean']:.1f} | {r['p90']:.1f} | {r['cpu']:.1f} "
+            f"| {r['steps']} | {r['contact']} | {r['limits']} | {r['clearance']:.4f} | {r['reached']} "
+            f"| {r['active'] or ''} | {evals} | {r['exact'] if r['exact'] is not None else ''} "
+            f"| {r['status']} |"
+        )
+    print(f"\nmedian ratio rows / no rows: {rows[0]['median'] / rows[1]['median']:.2f}\n")
+    print("| part of a step with rows | median [µs] | mean [µs] | calls |")
+    print("|---|---:|---:|---:|")
+    for name, (median, mean, calls) in _breakdown(arm, cm, targets, args.steps).items():
+        print(f"| {name} | {median:.1f} | {mean:.1f} | {calls} |")
+
+
+if __name__ == "__main__":
+    main()
