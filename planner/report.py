@@ -113,6 +113,38 @@ def table(recs) -> list[str]:
     return lines
 
 
+# (key, header, format): the table of a problem with a [scene] (planner.problems.runner)
+OBSTACLE_COLUMNS = [
+    ("success", "success", None),
+    ("contact", "contact", None),
+    ("min_clearance_mm", "min clearance [mm]", ".1f"),
+    ("proven_clearance_mm", "proven clearance [mm]", ".1f"),
+    ("time", "time [s]", ".2f"),
+]
+
+
+def _obstacles(res) -> list[str]:
+    """Lines: success, contact and clearances of each row among obstacles; the rows not run."""
+    rows = [row for row in res.rows.values() if "success" in row.metrics]
+    lines = []
+    if rows:
+        lines += [
+            "| controller | " + " | ".join(h for _, h, _ in OBSTACLE_COLUMNS) + " |",
+            "|---|" + "---:|" * len(OBSTACLE_COLUMNS),
+        ]
+        for row in rows:
+            m = dict(row.metrics)
+            for key in ("min_clearance", "proven_clearance"):
+                m[f"{key}_mm"] = None if m.get(key) is None else 1e3 * m[key]
+            cells = [_cell(_clean(m.get(k)), f) for k, _, f in OBSTACLE_COLUMNS]
+            cells[1] = "CONTACT" if m.get("contact") else "none"
+            lines.append(f"| {row.name} | " + " | ".join(cells) + " |")
+        lines.append("")
+    skipped = getattr(res, "skipped", None) or {}
+    lines += [f"- not run: {name}: {why}" for name, why in skipped.items()]
+    return lines + ([""] if skipped else [])
+
+
 def markdown(results, *, legend: bool = True) -> str:
     """Render a Markdown table per problem.
 
@@ -127,6 +159,7 @@ def markdown(results, *, legend: bool = True) -> str:
         parts += table(records([res]))
         parts.append("")
         parts += _ranking(res)
+        parts += _obstacles(res)
         if res.failures:
             parts += [f"- FAIL {msg}" for msg in res.failures] + [""]
         elif p.expect:
@@ -154,7 +187,7 @@ def json_report(results) -> dict:
 
     ``{"problems": {name: {"file", "description", "robot", "rows": {row: metrics},
     "baseline": "optimal", "gaps": {row: gap}, "expect": {...}, "failures": [...]}},
-    "passed": bool}``.
+    "passed": bool}``; with a ``[scene]`` also ``"not_run": {row: why}``.
     """
     problems = {}
     for res in results:
@@ -172,6 +205,8 @@ def json_report(results) -> dict:
             "expect": p.expect,
             "failures": list(res.failures),
         }
+        if getattr(res, "skipped", None):  # a problem with a [scene]: the rows not run, and why
+            problems[p.name]["not_run"] = dict(res.skipped)
     return {"problems": problems, "passed": all(not r.failures for r in results)}
 
 

@@ -44,6 +44,8 @@ EXPECT_KEYS = {
     "time_max": float,
     "tracking_error_max": float,
     "jumps_max": float,
+    "success": bool,
+    "min_clearance_min": float,
 }
 BASELINES = ("optimal", "optimal-retimed", "retimed")
 MAX_FILE_BYTES = 1_000_000  # a problem file is a page of text
@@ -259,6 +261,21 @@ def _gains(table: _Table) -> dict:
     return {key: value for key, value in gains.items() if value is not None}
 
 
+#: Keys of the velocity-damper collision rows (planner.control.MultiReferential, scene problems).
+DAMPER_KEYS = ("xi", "d_influence", "d_safe", "rows_per_pair")
+
+
+def _damper(table: _Table) -> dict:
+    """Return the damper options given in ``table``: ξ [m/s], d_i, d_s [m], rows per exact pair."""
+    out = {
+        "xi": table.number("xi", positive=True, maximum=_checks.MAX_LENGTH),
+        "d_influence": table.number("d_influence", positive=True, maximum=_checks.MAX_LENGTH),
+        "d_safe": table.number("d_safe", minimum=0.0, maximum=_checks.MAX_LENGTH),
+        "rows_per_pair": table.integer("rows_per_pair", cap=10_000),
+    }
+    return {key: value for key, value in out.items() if value is not None}
+
+
 def _go(table: _Table) -> dict:
     """Return the GO signal given in ``table``: ``go`` ("step" | "smooth") and ``go_time`` [s]."""
     out = {"go": table.string("go", None, choices=GO_SIGNALS)}
@@ -410,6 +427,23 @@ def _package_file(table, package: str, file: str) -> str:
     return str(dist.locate_file(f"{DATA_PACKAGES[package]}/{file}"))
 
 
+def _beside(table: _Table, key: str, package: str | None, where: str) -> tuple[str, str] | None:
+    """Return (as written, path) of the URDF's companion file ``key`` (srdf, spheres), or None.
+
+    In the data package when the URDF is, else relative to the problem file.
+    """
+    name = table.string(key, None, max_length=_checks.MAX_PATH_LENGTH)
+    if name is None:
+        return None
+    if package is not None:
+        path = _package_file(table, package, name)
+    else:
+        path = name if os.path.isabs(name) else os.path.join(os.path.dirname(table.path), name)
+    if not os.path.isfile(path):
+        table.fail(table.dotted(key), "", reason=f"file not found: {path} ({where})")
+    return name, path
+
+
 def _robot(table: _Table):
     from planner import robots
 
@@ -430,12 +464,15 @@ def _robot(table: _Table):
             table.fail(table.dotted("file"), "", reason=f"URDF not found: {urdf} ({where})")
         if params is not None:
             table.fail(params.key, "", reason="a URDF arm takes no params (edit the URDF)")
-        table.done({"kind", "file", "tip", "package"})
+        extra = {key: _beside(table, key, package, where) for key in ("srdf", "spheres")}
+        table.done({"kind", "file", "tip", "package", "srdf", "spheres"})
         try:
-            arm = robots.from_urdf(urdf, tip=tip)
+            arm = robots.from_urdf(urdf, tip=tip, **{k: v[1] for k, v in extra.items() if v})
         except InvalidInput as exc:
             table.fail(table.dotted("file"), "", reason=str(exc))
-        return arm, {"kind": kind, "file": file, "tip": tip, **({"package": package} if package else {})}
+        record = {"kind": kind, "file": file, "tip": tip, **({"package": package} if package else {})}
+        record.update({k: v[0] for k, v in extra.items() if v})
+        return arm, record
     table.done({"kind", "params"})
     factory = getattr(robots, kind)
     if params is not None:
@@ -576,6 +613,8 @@ def _controllers(root: _Table, arm, shared: dict) -> list[Controller]:
         "w_theta",
         "go",
         "go_time",
+        "collision",
+        *DAMPER_KEYS,
     }
     for t in tables:
         name = t.name("name", required=True)
@@ -607,6 +646,10 @@ def _controllers(root: _Table, arm, shared: dict) -> list[Controller]:
                     )
             opts.update(_gains(t))
             opts.update(_go(t))
+            opts.update(_damper(t))
+            collision = t.boolean("collision")
+            if collision is not None:
+                opts["collision"] = collision
             t.done(allowed_vite)
             out.append(Controller(name=name, kind=kind, mode=mode, options=opts))
         elif kind == "follow":
@@ -626,11 +669,14 @@ def _check_controllers(root: _Table, arm, controllers: list, dt: float) -> None:
     naming the controller, not mid-run.
     """
     from planner.control import MultiReferential
+    from planner.control.damper import check_damper
 
     for i, c in enumerate(controllers):
         if c.kind == "vite":
+            options = {k: v for k, v in c.options.items() if k != "collision" and k not in DAMPER_KEYS}
             try:
-                MultiReferential(arm, c.mode, dt=dt, **c.options)
+                MultiReferential(arm, c.mode, dt=dt, **options)
+                check_damper(*(c.options.get(k) for k in DAMPER_KEYS))
             except InvalidInput as exc:
                 root.fail(f"controller[{i}]", "", reason=f"controller {c.name!r}: {exc}")
 
@@ -741,6 +787,7 @@ _ROOT_KEYS = {
     "scene",
 }
 _VITE_KEYS = {"steps", "dt", "alpha", "beta", "gamma", "w_x", "w_theta", "projection", "go", "go_time"}
+_VITE_KEYS |= set(DAMPER_KEYS)  # the collision rows' options (problems with a [scene])
 _OPTIMIZER_KEYS = {"knots", "cost", "duration", "reference", "joint_weight"}
 _REACH_ONLY = "switches and perturbations apply to a reach, not to [follow]"
 
@@ -825,7 +872,7 @@ def _vite(root: _Table) -> tuple[int, float, dict]:
     vite = root.table("vite") or _Table({}, root.path, "vite")
     steps = vite.integer("steps", 600, minimum=MIN_STEPS, cap=_checks.MAX_STEPS)
     dt = vite.number("dt", 0.01, positive=True, minimum=_checks.MIN_DT, maximum=_checks.MAX_DT)
-    shared = {**_gains(vite), **_go(vite)}
+    shared = {**_gains(vite), **_go(vite), **_damper(vite)}
     proj = vite.string("projection", None, choices=("closed-form", "qp"))
     if proj is not None:
         shared["projection"] = proj
@@ -922,6 +969,36 @@ def _scene(root: _Table) -> Scene | None:
     return Scene.from_table(root.raw("scene"), path=root.path)
 
 
+def _check_collision(root: _Table, arm, controllers: list, scene) -> None:
+    """Collision rows need a [scene], an arm with geometry, and the QP projection."""
+    for i, c in enumerate(controllers):
+        if c.kind != "vite":
+            continue
+        wants = c.options.get("collision")
+        damper = [k for k in DAMPER_KEYS if k in c.options]
+        if scene is None and (wants or damper):
+            key = "collision" if wants else damper[0]
+            root.fail(f"controller[{i}].{key}", "", reason="collision rows need a [scene]")
+        if wants and c.options.get("projection", "closed-form") != "qp":
+            root.fail(
+                f"controller[{i}].collision",
+                "",
+                reason="collision rows need projection = 'qp' (the closed form has no inequality rows)",
+            )
+    if scene is not None:
+        try:
+            geometry = arm.geometry
+        except InvalidInput as exc:
+            root.fail("robot", "", reason=f"the arm's collision geometry: {exc}")
+        if geometry is None:
+            root.fail(
+                "scene",
+                "",
+                reason=f"{arm.name} has no collision geometry: give robot.srdf (and robot.spheres) "
+                "with a URDF that has <collision> elements",
+            )
+
+
 def load(path) -> Problem:
     """Read and validate the problem file ``path``.
 
@@ -957,6 +1034,7 @@ def load(path) -> Problem:
     if root.has("sweep"):
         root.table("sweep")  # a table; its content is read and validated by planner.sweep.check.read_spec
     scene = _scene(root)
+    _check_collision(root, arm, controllers, scene)
     root.done(_ROOT_KEYS)
     return Problem(
         name=name,

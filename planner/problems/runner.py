@@ -47,6 +47,25 @@ Metrics of every row (:mod:`planner.metrics`):
 * follow rows: ``tracking_error`` = max_k ‖x_k − p_k‖ [m] against the object trajectory,
   and ``jumps``, the samples where the IK solution could not continue from the previous
   one (its feasible θ1 interval closed; see planner.ik.armar.follow).
+
+A problem with a ``[scene]`` (obstacles) is run among them, with one
+:class:`~planner.collision.model.CollisionModel` of the arm and the scene:
+
+* every VITE row with ``projection = "qp"`` gets the velocity-damper collision rows
+  (``MultiReferential(..., collision=cm)``, unless the controller sets ``collision = false``:
+  then it runs blind to the obstacles, for comparison); rows that cannot hold obstacles (the
+  closed-form projection, ``humanlike``) are not run, and are listed in
+  :attr:`ProblemResult.skipped` with the reason;
+* the baselines (``optimal``, ``optimal-retimed``, ``retimed``) and the ``gap`` are not
+  computed: the toolkit has no collision-free optimum of a reach with the hand cost yet (the
+  optimum without obstacles would go through them); they are listed in ``skipped``;
+* every row gets ``min_clearance`` [m], the smallest exact clearance
+  (:meth:`~planner.collision.model.CollisionModel.clearance`) at its samples, ``contact``
+  (the exact model finds a contact at a sample or at one of 9 points inside a straight
+  segment between samples: a check by sampling, not a proof), ``success`` (converged and
+  no contact), and, for a row with collision rows, ``proven_clearance`` [m] (the
+  controller's proven lower bound on the exact clearance over every segment, capped at
+  d_influence; ``info["collision"]["min_clearance_bound"]``).
 """
 
 from __future__ import annotations
@@ -57,7 +76,7 @@ import numpy as np
 
 from planner import metrics
 from planner.errors import InvalidInput
-from planner.problems.files import Problem
+from planner.problems.files import BASELINES, Problem
 from planner.trajectory import Trajectory
 
 __all__ = ["Row", "ProblemResult", "run", "work_units", "check", "CONVERGE_TOL", "VIOLATION_TOL"]
@@ -82,16 +101,36 @@ class Row:
 
 @dataclass
 class ProblemResult:
-    """Every row of one problem, in order, and the expectation failures (empty: pass)."""
+    """Every row of one problem, in order, and the expectation failures (empty: pass).
+
+    ``skipped`` {controller name: why} lists the rows of a problem with a ``[scene]`` that
+    cannot run among obstacles (not run).
+    """
 
     problem: Problem
     rows: dict
     failures: list = field(default_factory=list)
+    skipped: dict = field(default_factory=dict)
+
+
+_NO_FREE_OPTIMUM = "no collision-free optimum among obstacles yet (the one without them passes through)"
+
+
+def _obstacle_note(ctrl) -> str | None:
+    """Return why a controller cannot run among obstacles, or None when it can."""
+    if ctrl.kind != "vite":
+        return f"a '{ctrl.kind}' row plans without obstacles"
+    if ctrl.options.get("projection", "closed-form") != "qp":
+        return "the closed-form projection (eq. 11) cannot hold collision rows"
+    return None
 
 
 def work_units(problem: Problem, controllers=None, *, baseline: bool = True, gaps: bool = True) -> int:
     """How many solver runs :func:`run` makes with these options (for a progress bar)."""
-    n = len(_selected(problem, controllers))
+    selected = _selected(problem, controllers)
+    if problem.scene is not None:  # the rollouts only (see run)
+        return len([c for c in selected if _obstacle_note(c) is None])
+    n = len(selected)
     retimed = baseline and problem.v_max is not None
     if problem.follow_poses is not None:
         return n + retimed
@@ -109,10 +148,16 @@ def _selected(problem: Problem, names):
     return [known[n] for n in names]
 
 
-def _rollout(problem: Problem, ctrl) -> Trajectory:
+def _rollout(problem: Problem, ctrl, model=None) -> Trajectory:
     from planner.control import MultiReferential
+    from planner.problems.files import DAMPER_KEYS
 
-    controller = MultiReferential(problem.arm, ctrl.mode, dt=problem.dt, **ctrl.options)
+    options = {k: v for k, v in ctrl.options.items() if k != "collision"}
+    if model is not None and ctrl.options.get("collision", True):
+        options["collision"] = model
+    else:
+        options = {k: v for k, v in options.items() if k not in DAMPER_KEYS}
+    controller = MultiReferential(problem.arm, ctrl.mode, dt=problem.dt, **options)
     return controller.reach(
         problem.q0,
         problem.target,
@@ -248,6 +293,24 @@ def _reference(problem: Problem, rows: dict) -> Row:
     return next(iter(rows.values()))
 
 
+#: Points per straight segment between samples at which ``contact`` is checked (the samples too).
+CONTACT_POINTS = 10
+
+
+def _collision_metrics(traj: Trajectory, model) -> dict:
+    """``min_clearance`` [m] at the samples, ``contact`` (sampled), ``proven_clearance`` [m] or None."""
+    Q = traj.q
+    s = np.arange(CONTACT_POINTS)[:, None, None] / CONTACT_POINTS
+    inner = (Q[:-1][None] + s * np.diff(Q, axis=0)[None]).reshape(-1, Q.shape[1])
+    contact = bool(np.any(model.in_collision_batch(np.vstack([inner, Q[-1:]]))))
+    record = traj.info.get("collision") or {}
+    return {
+        "min_clearance": float(min(model.clearance(q) for q in Q)),
+        "contact": contact,
+        "proven_clearance": record.get("min_clearance_bound"),
+    }
+
+
 def run(
     problem: Problem, *, controllers=None, baseline: bool = True, gaps: bool = True, progress=None
 ) -> ProblemResult:
@@ -264,10 +327,22 @@ def run(
     selected = _selected(problem, controllers)
     rows: dict[str, Row] = {}
     follow = problem.follow_poses is not None
+    model, skipped = None, {}
+    if problem.scene is not None:
+        from planner.collision.model import CollisionModel
+
+        model = CollisionModel(problem.arm, problem.scene)
+        skipped = {c.name: _obstacle_note(c) for c in selected if _obstacle_note(c) is not None}
+        selected = [c for c in selected if c.name not in skipped]
+        if baseline and not follow:
+            skipped.update({name: _NO_FREE_OPTIMUM for name in BASELINES[: 1 + (problem.v_max is not None)]})
+        elif baseline and problem.v_max is not None:
+            skipped["retimed"] = _NO_FREE_OPTIMUM
+        baseline = gaps = False
     for ctrl in sorted(selected, key=lambda c: c.kind == "humanlike"):
         step(ctrl.name)
         if ctrl.kind == "vite":
-            traj = _rollout(problem, ctrl)
+            traj = _rollout(problem, ctrl, model)
         elif ctrl.kind == "follow":
             traj = _follow(problem, ctrl)
         else:
@@ -303,8 +378,11 @@ def run(
         rows["retimed"] = Row("retimed", "retimed", _retimed(problem, first.traj))
     for row in rows.values():
         row.metrics = _metrics(row.traj, problem, gap=gaps and not follow, progress=step)
+        if model is not None:
+            row.metrics.update(_collision_metrics(row.traj, model))
+            row.metrics["success"] = bool(row.metrics["converged"] and not row.metrics["contact"])
     _compare_with_baselines(rows, follow)
-    result = ProblemResult(problem, rows)
+    result = ProblemResult(problem, rows, skipped=skipped)
     result.failures = check(result)
     return result
 
@@ -333,7 +411,8 @@ def check(result: ProblemResult) -> list[str]:
 
     Expectation keys (``[expect.<row>]``): ``converged``, ``limit_violation`` (booleans),
     ``gap`` ± ``gap_tol`` (|gap − expected| ≤ tol), ``straightness_max``, ``time_max``
-    [s], ``tracking_error_max`` [m], ``jumps_max`` (follow rows).
+    [s], ``tracking_error_max`` [m], ``jumps_max`` (follow rows); among obstacles also
+    ``success`` (boolean) and ``min_clearance_min`` [m] (min_clearance ≥ this).
     """
     out = []
     name = result.problem.name
@@ -343,8 +422,8 @@ def check(result: ProblemResult) -> list[str]:
             continue
         m = row.metrics
         where = f"{name}/{row_name}"
-        for key in ("converged", "limit_violation"):
-            if key in exp and m[key] != exp[key]:
+        for key in ("converged", "limit_violation", "success"):
+            if key in exp and m.get(key) != exp[key]:
                 out.append(f"{where}: {key} is {m[key]}, expected {exp[key]}")
         if "gap" in exp:
             if m["gap"] is None or abs(m["gap"] - exp["gap"]) > exp["gap_tol"]:
@@ -358,6 +437,13 @@ def check(result: ProblemResult) -> list[str]:
         for key, metric in pairs:
             if key in exp and not (m.get(metric) is not None and m[metric] <= exp[key]):
                 out.append(f"{where}: {metric} {m.get(metric)}, expected ≤ {exp[key]:.4g}")
+        if "min_clearance_min" in exp and not (
+            m.get("min_clearance") is not None and m["min_clearance"] >= exp["min_clearance_min"]
+        ):
+            out.append(
+                f"{where}: min clearance {m.get('min_clearance')}, "
+                f"expected ≥ {exp['min_clearance_min']:.4g} m"
+            )
         if "time_max" in exp and not (m["time"] is not None and m["time"] <= exp["time_max"]):
             out.append(f"{where}: time to converge {m['time']}, expected ≤ {exp['time_max']:.4g} s")
     return out
