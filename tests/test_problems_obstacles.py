@@ -157,3 +157,22 @@ def test_the_shelf_robot_reads_its_srdf_from_the_data_package():
     assert problem.robot["srdf"] == "panda_description/srdf/panda.srdf"
     assert problem.arm.geometry is not None and problem.scene is not None
     assert len(problem.scene.objects) == 7
+
+
+def test_the_damper_options_of_the_file_reach_the_controller(tmp_path):
+    """[vite] options are shared, a controller's override them; the rollout's record says which it used."""
+    text = Path(load_shipped("hoap2_switch_obstacle").path).read_text(encoding="utf-8")
+    text = text.replace("go_time = 0.5\n", "go_time = 0.5\nxi = 0.2\nd_safe = 0.004\n", 1)
+    text = text.replace('name = "joint"\n', 'name = "joint"\nd_influence = 0.05\nrows_per_pair = 1\n', 1)
+    path = tmp_path / "hoap2.toml"
+    path.write_text(text, encoding="utf-8")
+    res = pl.problems.run(pl.problems.load(path), controllers=["cartesian", "joint"], baseline=False)
+    shared, own = res.rows["cartesian"].traj.info["collision"], res.rows["joint"].traj.info["collision"]
+    assert (shared["xi"], shared["d_safe"], shared["d_influence"], shared["rows_per_pair"]) == (
+        0.2,
+        0.004,
+        0.08,
+        3,
+    )
+    assert (own["xi"], own["d_safe"], own["d_influence"], own["rows_per_pair"]) == (0.2, 0.004, 0.05, 1)
+    assert res.rows["joint"].traj.info["collision"]["max_rows"] <= own["exact_pairs"]
