@@ -197,6 +197,9 @@ class RetimeInfo(Result):
     gridpoints: int
     limited_pieces: int
     position_excess: float | None
+    jerk_ratio: float | None = _optional()
+    smoothing_width: float | None = _optional()
+    spline_position_excess: float | None = _optional()
     solve_time: float = _timing()
 
 

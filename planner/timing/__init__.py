@@ -1,4 +1,4 @@
-"""Time-optimal retiming of joint paths (TOPP-RA) with verified limits."""
+"""Time-optimal retiming of joint paths (TOPP-RA; jerk-limited on a controller's grid), limits verified."""
 
 from planner.timing.retime import retime
 

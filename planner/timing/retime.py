@@ -33,6 +33,9 @@ grid segment, as toppra's ``ParametrizeConstAccel``) and refines the grid where 
   1.03 on the first grid, 1.005 on a refined one. A sparse smooth path (10 random
   waypoints) keeps its one solve and a dilation k ≈ 1.02; dense reversals refine locally.
 
+With ``j_max``, this timing is the first step of the jerk-limited retiming
+(:mod:`planner.timing.jerk`).
+
 The remainder is removed by a uniform time dilation t → k t, k = max r_i·(1 + 10⁻³):
 ṡ → ṡ/k and s̈ → s̈/k² on every segment scale every q̇ by 1/k and every q̈ by 1/k²
 exactly. The returned samples are verified and dilated again if needed, until both limits
@@ -46,12 +49,13 @@ from __future__ import annotations
 
 import functools
 import time
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
 from planner._checks import (
     MAX_DT,
+    MAX_JERK,
     MAX_JOINTS,
     MAX_MAGNITUDE,
     MAX_PATH_POINTS,
@@ -236,7 +240,8 @@ def _limited_slopes(ss: np.ndarray, Q: np.ndarray, spline, limits):
     Round by round, every piece that leaves the limits (exact range) gets Fritsch–Carlson
     slopes at its ends, each node keeping the smallest in magnitude of its proposals (same
     sign or zero). A limited piece is monotone between its waypoints, which are within the
-    limits, and stays so; so at most K − 1 rounds (in practice one or two).
+    limits, and stays so; so at most K − 1 rounds of limiting (in practice one or two) and
+    one that finds nothing left.
     """
     c = spline.c.copy()
     if limits is None:
@@ -246,7 +251,7 @@ def _limited_slopes(ss: np.ndarray, Q: np.ndarray, spline, limits):
     d = np.diff(Q, axis=0) / h[:, None]
     limited = np.zeros(d.shape, dtype=bool)
     changed = np.zeros(d.shape, dtype=bool)
-    for _ in range(len(h)):
+    for _ in range(len(h) + 1):  # each round limits a piece more; the last one only checks
         bad = _leaves(c, h, limits) & ~limited
         if not bad.any():
             pieces = np.flatnonzero(np.any(changed, axis=1))
@@ -484,8 +489,114 @@ def _constraints(v_max: tuple, a_max: tuple):
     )
 
 
-def retime(path, *, v_max="arm", a_max, lower=None, upper=None, dt: float = 1e-3, arm=None) -> Trajectory:
-    """Fastest rest-to-rest timing of ``path`` within the limits, sampled every ≈ dt.
+class _GeometricPath(NamedTuple):
+    """The geometric path of a retiming: the waypoints kept, their knots, the path and TOPP-RA's first grid.
+
+    ``Q`` (K, n) [rad] the waypoints kept (:func:`_chord_knots`), ``ss`` (K,) their chord-length
+    knots on [0, 1], ``spline`` the path q(s) (:class:`_Path`, the spline limited to the
+    position limits), ``limited_pieces`` the pieces whose slopes were limited, ``grid`` the
+    first TOPP-RA grid (:func:`_initial_grid`).
+    """
+
+    Q: np.ndarray
+    ss: np.ndarray
+    spline: _Path
+    limited_pieces: int
+    grid: np.ndarray
+
+
+def _geometric_path(Q: np.ndarray, limits) -> _GeometricPath:
+    """Return the path through the waypoints Q (K, n) [rad], within ``limits`` (module docstring)."""
+    from scipy.interpolate import CubicSpline
+
+    Q, ss = _chord_knots(Q)
+    spline_c = CubicSpline(ss, Q)  # not-a-knot, as toppra.SplineInterpolator
+    coefficients, jumps = _limited_slopes(ss, Q, spline_c, limits)
+    spline = _Path(ss, Q, coefficients)
+    grid = _initial_grid(ss, min(max(_GRID, 10 * Q.shape[0]), 1000), jumps)
+    limited = int(np.sum(np.any(coefficients != spline_c.c, axis=(0, 2))))
+    return _GeometricPath(Q, ss, spline, limited, grid)
+
+
+def _solve_once(spline, grid: np.ndarray, constraints: list) -> np.ndarray:
+    """Return TOPP-RA's rest-to-rest ṡ (M,) on ``grid`` [1/s], ≥ 0.
+
+    InfeasibleProblem when it finds no parametrization or stops the motion on a whole
+    segment (ṡ = 0 at both its ends: it would take forever).
+    """
+    import toppra.algorithm as algo
+
+    instance = algo.TOPPRA(constraints, spline, gridpoints=grid)
+    with silenced():
+        _, sd, _ = instance.compute_parameterization(0.0, 0.0)
+    if sd is None or not np.all(np.isfinite(sd)):
+        raise InfeasibleProblem(
+            "TOPP-RA found no feasible time parametrization of the path under these limits",
+            status="infeasible",
+            solver="toppra",
+        )
+    sd = np.maximum(sd, 0.0)
+    if np.any(sd[:-1] + sd[1:] <= 0.0):  # ṡ = 0 at both ends of a segment: it takes forever
+        raise InfeasibleProblem(
+            "TOPP-RA stops the motion inside the path (ṡ = 0 on a whole grid segment): no timing "
+            "under these limits; use fewer, smoother waypoints",
+            status="infeasible",
+            solver="toppra",
+        )
+    return sd
+
+
+def _solve(
+    spline, grid: np.ndarray, constraints: list, v_max, a_max, *, extra=None, refinements=_REFINE_ROUNDS
+):
+    """Solve TOPP-RA on ``grid``, refined where the solution is off (module docstring).
+
+    ``extra(grid)``, when given, returns further toppra constraints for a grid (re-built
+    on every refined grid); at most ``refinements`` refined grids. Returns the last grid
+    (M,), its ṡ (M,) [1/s], the segments' predicted overshoot r_i (M − 1,)
+    (:func:`_segment_errors`) and the number of solves.
+    """
+    solves = 0
+    while True:
+        solves += 1
+        sd = _solve_once(spline, grid, constraints + ([] if extra is None else extra(grid)))
+        ratios, change = _segment_errors(spline, grid, sd, v_max, a_max)
+        # the first grid's overshoot is dilated away when small, a refined grid's only when tiny
+        refine = np.max(ratios) > (_RESOLVE if solves == 1 else 1.0 + _REFINE_TOL) or np.max(change) > _CHANGE
+        if not refine or solves > refinements:
+            return grid, sd, ratios, solves
+        grid = _refine(grid, ratios, change, spline.cspl.x[1:-1])
+
+
+def _position_excess(q: np.ndarray, limits) -> float | None:
+    """Return the samples' largest excess over the position limits [rad] (None without limits).
+
+    NotConverged when it exceeds 10⁻¹² rad (the limited path is within the limits).
+    """
+    if limits is None:
+        return None
+    excess = float(np.max(np.maximum(q - limits[1], limits[0] - q)))
+    if excess > _POSITION_TOL:
+        raise NotConverged(  # pragma: no cover - the limited path is within the limits
+            f"the retimed samples leave the position limits by {excess:.3g} rad",
+            status="limits_violated",
+            solver="toppra",
+        )
+    return excess
+
+
+def retime(
+    path, *, v_max="arm", a_max, j_max=None, lower=None, upper=None, dt: float = 1e-3, arm=None
+) -> Trajectory:
+    """Fastest rest-to-rest timing of ``path`` within the limits, sampled every ≈ dt (with j_max: exactly dt).
+
+    Without ``j_max``: TOPP-RA's timing (module docstring), velocity and acceleration
+    within 0.5 %. With ``j_max``: the jerk-limited timing of :mod:`planner.timing.jerk`
+    along the same path, sampled exactly every dt from t = 0, every sample within
+    velocity, acceleration and jerk limits as a controller sees them (backward finite
+    differences of the samples, the robot at rest before the first; libfranka's rate
+    limiter, with these limits, changes no command), and so is the C² cubic spline
+    between the samples that ``at(t)`` evaluates.
 
     Parameters
     ----------
@@ -499,6 +610,9 @@ def retime(path, *, v_max="arm", a_max, lower=None, upper=None, dt: float = 1e-3
         ``arm`` with v_max must be given (TOPP-RA needs a velocity limit).
     a_max : float or array (n,)
         Joint acceleration limits [rad/s²], in [``MIN_RATE``, ``MAX_RATE``].
+    j_max : float or array (n,), optional
+        Joint jerk limits [rad/s³], in [``MIN_RATE``, ``MAX_JERK``] (the FR3's: 5000 on
+        every joint, with a_max = 10 rad/s²). Given, the retiming is jerk-limited (above).
     lower, upper : float or array (n,), optional
         Joint position limits [rad] (±inf for none), default the ``arm``'s limits, or none
         without an arm. The waypoints must lie within them (those less than 10⁻⁹ rad
@@ -506,9 +620,12 @@ def retime(path, *, v_max="arm", a_max, lower=None, upper=None, dt: float = 1e-3
         geometric path is limited where the spline would overshoot (module docstring).
     dt : float
         Sample step [s] in [``MIN_DT``, ``MAX_DT``]; the step used is T / round(T / dt) so
-        the grid is uniform. T / dt + 1 ≤ ``MAX_SAMPLES``: checked before TOPP-RA on the
-        lower bound T ≥ max_j max(V_j / v_max,j, 2 √(V_j / a_max,j)), V_j = Σ_k |ΔQ_k,j|
-        (joint j's travel through the waypoints), and on T itself before sampling.
+        the grid is uniform, or dt itself with ``j_max`` (the duration rounded up to whole
+        steps, and two more at the goal: the last three samples are the goal, so that the
+        controller's velocity and acceleration of the last command are 0). T / dt + 1 ≤
+        ``MAX_SAMPLES``: checked before TOPP-RA on the lower bound T ≥ max_j max(V_j /
+        v_max,j, 2 √(V_j / a_max,j)), V_j = Σ_k |ΔQ_k,j| (joint j's travel through the
+        waypoints), and on T itself before sampling.
     arm : Arm, optional
         Fills the hand positions ``x`` of the result; its limits are the default
         position limits, its ``v_max`` the default velocity limits.
@@ -528,6 +645,18 @@ def retime(path, *, v_max="arm", a_max, lower=None, upper=None, dt: float = 1e-3
         limited to keep them within the position limits), position_excess [rad] (the
         samples' largest excess over the position limits, ≤ 1e-12; None without limits).
 
+        With ``j_max``: q, q̇, q̈ are the knot states of the clamped C² cubic spline through
+        the samples (q̇ = 0 at both ends), kept as the trajectory's ``cubic``, so that
+        ``at(t)`` evaluates it; velocity_ratio, acceleration_ratio and jerk_ratio are the
+        largest ratios to the limits of the controller's differences and of that spline
+        (exact: its jerk is constant on each step, its acceleration linear, its velocity
+        quadratic), each ≤ 1; peak_jerk the spline's largest |q⃛| [rad/s³];
+        smoothing_width w [s]; spline_position_excess [rad] how far the spline leaves a
+        position limit between samples where the path touches it (≥ 0, ≤ 1e-6, its
+        interpolation error, ~ j_max dt³ / 1000; None without limits); rounds the
+        verifications, solves the TOPP-RA solves (its refinements and the repairs),
+        time_dilation the uniform dilation of the last repair (1 unless it was needed).
+
     Raises
     ------
     InvalidInput
@@ -540,10 +669,11 @@ def retime(path, *, v_max="arm", a_max, lower=None, upper=None, dt: float = 1e-3
         TOPP-RA found no feasible parametrization.
     NotConverged
         The limits still did not hold to 0.5 % after the corrections, or the samples
-        left the position limits by more than 10⁻¹² rad.
+        left the position limits by more than 10⁻¹² rad; with ``j_max``, the stream or
+        its spline still exceeded a limit after the repairs (the message gives the worst
+        ratio), or the spline left a position limit by more than 10⁻⁶ rad.
     """
-    import toppra.algorithm as algo
-    from scipy.interpolate import CubicSpline
+    import toppra.algorithm  # noqa: F401 - fail early (ImportError) before any work
 
     Q = _waypoints(path)
     n = Q.shape[1]
@@ -553,45 +683,22 @@ def retime(path, *, v_max="arm", a_max, lower=None, upper=None, dt: float = 1e-3
             raise InvalidInput(f"arm has {arm.n} joints but the path has {n}")
     v_max = _velocity_limits(v_max, arm, n)
     a_max = as_rates(a_max, n, "a_max [rad/s²]")
+    if j_max is not None:
+        j_max = as_rates(j_max, n, "j_max [rad/s³]", max=MAX_JERK)
     dt = check_positive(dt, "dt [s]", min=MIN_DT, max=MAX_DT)
     limits = _position_limits(lower, upper, arm, n)
     Q = _inside(Q, limits)
     check_samples(_shortest_duration(Q, v_max, a_max), "retimed path (its shortest duration)", dt=dt)
-    Q, ss = _chord_knots(Q)
-    spline_c = CubicSpline(ss, Q)  # not-a-knot, as toppra.SplineInterpolator
-    coefficients, jumps = _limited_slopes(ss, Q, spline_c, limits)
-    spline = _Path(ss, Q, coefficients)
-    grid = _initial_grid(ss, min(max(_GRID, 10 * Q.shape[0]), 1000), jumps)
+    path_ = _geometric_path(Q, limits)
+    if j_max is not None:
+        from planner.timing.jerk import jerk_limited
+
+        return jerk_limited(path_, v_max=v_max, a_max=a_max, j_max=j_max, dt=dt, limits=limits, arm=arm)
+    spline = path_.spline
     constraints = list(_constraints(tuple(v_max), tuple(a_max)))
     start = time.perf_counter()
-    solves = 0
-    while True:
-        solves += 1
-        instance = algo.TOPPRA(constraints, spline, gridpoints=grid)
-        with silenced():
-            _, sd, _ = instance.compute_parameterization(0.0, 0.0)
-        if sd is None or not np.all(np.isfinite(sd)):
-            raise InfeasibleProblem(
-                "TOPP-RA found no feasible time parametrization of the path under these limits",
-                status="infeasible",
-                solver="toppra",
-            )
-        sd = np.maximum(sd, 0.0)
-        if np.any(sd[:-1] + sd[1:] <= 0.0):  # ṡ = 0 at both ends of a segment: it takes forever
-            raise InfeasibleProblem(
-                "TOPP-RA stops the motion inside the path (ṡ = 0 on a whole grid segment): no timing "
-                "under these limits; use fewer, smoother waypoints",
-                status="infeasible",
-                solver="toppra",
-            )
-        # predicted overshoot per segment: refine the grid where it is large, dilate the rest
-        ratios, change = _segment_errors(spline, grid, sd, v_max, a_max)
-        dilation = max(1.0, float(np.max(ratios)) * 1.001)
-        # the first grid's overshoot is dilated away when small, a refined grid's only when tiny
-        refine = np.max(ratios) > (_RESOLVE if solves == 1 else 1.0 + _REFINE_TOL) or np.max(change) > _CHANGE
-        if not refine or solves > _REFINE_ROUNDS:
-            break
-        grid = _refine(grid, ratios, change, spline.cspl.x[1:-1])
+    grid, sd, ratios, solves = _solve(spline, path_.grid, constraints, v_max, a_max)
+    dilation = max(1.0, float(np.max(ratios)) * 1.001)
     rounds = 0
     while True:
         rounds += 1
@@ -610,16 +717,8 @@ def retime(path, *, v_max="arm", a_max, lower=None, upper=None, dt: float = 1e-3
         # overshoot between gridpoints: dilate time by what was seen (to 0.1 % inside)
         dilation *= max(ratio_v, np.sqrt(ratio_a)) * 1.001
     T = float(t[-1])
-    q[0], q[-1] = Q[0], Q[-1]
-    excess = None
-    if limits is not None:
-        excess = float(np.max(np.maximum(q - limits[1], limits[0] - q)))
-        if excess > _POSITION_TOL:
-            raise NotConverged(  # pragma: no cover - the limited path is within the limits
-                f"the retimed samples leave the position limits by {excess:.3g} rad",
-                status="limits_violated",
-                solver="toppra",
-            )
+    q[0], q[-1] = path_.Q[0], path_.Q[-1]
+    excess = _position_excess(q, limits)
     h = t[1] - t[0]
     info = RetimeInfo(
         status="solved",
@@ -632,7 +731,7 @@ def retime(path, *, v_max="arm", a_max, lower=None, upper=None, dt: float = 1e-3
         rounds=rounds,
         time_dilation=dilation,
         gridpoints=len(grid),
-        limited_pieces=int(np.sum(np.any(coefficients != spline_c.c, axis=(0, 2)))),
+        limited_pieces=path_.limited_pieces,
         position_excess=excess,
         solve_time=time.perf_counter() - start,
         solver="toppra",
