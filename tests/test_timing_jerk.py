@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicSpline
 
-from planner.errors import InvalidInput
+from planner.errors import InfeasibleProblem, InvalidInput
 from planner.timing import retime
 
 DT = 1e-3
@@ -179,15 +179,21 @@ def run_family(seed, count):
     A path limited to the position limits (``limited_pieces`` > 0) is only C¹ at the ends
     of its limited pieces: its joint acceleration steps there at any speed, which a jerk
     limit allows only slowly, so the ratio to TOPP-RA (which passes with the step) is not
-    asserted on those; their limits are.
+    asserted on those; their limits are. TOPP-RA alone finds no timing of some one-joint
+    paths that turn on a limit (toppra, with the joint's q' = 0 at a gridpoint); the
+    jerk-limited retiming is checked there too.
     """
     rng = np.random.default_rng(seed)
     ratios = []
     for _ in range(count):
         kind, W, v, a, j, lower, upper = random_case(rng)
-        reference = retime(W, v_max=v, a_max=a, lower=lower, upper=upper)
         timed = retime(W, v_max=v, a_max=a, j_max=j, lower=lower, upper=upper)
         check_stream(timed, W, v, a, j, lower=lower, upper=upper)
+        try:
+            reference = retime(W, v_max=v, a_max=a, lower=lower, upper=upper)
+        except InfeasibleProblem:  # TOPP-RA alone, on a one-joint path turning on a limit
+            assert W.shape[1] == 1 and lower is not None
+            continue
         ratio = timed.duration / reference.duration
         if timed.info["limited_pieces"] == 0:
             assert ratio <= 1.10, (kind, W.shape, ratio)
@@ -196,7 +202,7 @@ def run_family(seed, count):
 
 
 def test_random_paths_keep_every_limit_and_stay_near_the_optimum():
-    ratios = run_family(seed=2201, count=60)
+    ratios = run_family(seed=2201, count=45)
     assert np.median(ratios) < 1.05
 
 

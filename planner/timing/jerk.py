@@ -11,7 +11,7 @@ is new. V, A, J below are a joint's velocity, acceleration and jerk limits.
    0.99 A, and a *speed cap* ṡ² ≤ x_cap(s) given to toppra with the velocity bound
    (:func:`_speed_limit_curve`: the maximum velocity curve, the jerk ṡ³ |q‴| ≤ 0.8 J of the
    path's own curvature, and the acceleration jumps of a C¹ path at its knots), each
-   gridpoint's value spread over the distance ±1.5 w ṡ the smoothing reaches
+   gridpoint's value spread over the distance ±(w + 2 dt) ṡ the smoothing reaches
    (:func:`_spread`). What the timing overshoots between gridpoints (toppra constrains
    them only) is removed by ṡ / r, r the predicted overshoot.
 2. **Smoothing.** The timing s(t) (constant s̈ on each grid segment) is averaged over a
@@ -49,9 +49,8 @@ is new. V, A, J below are a joint's velocity, acceleration and jerk limits.
    unchanged. The C² cubic spline through the samples (clamped: q̇ = 0 at both ends,
    :func:`_knot_states`), the trajectory's exact motion between samples, is then checked
    exactly (:func:`_polynomial_ratios`). Where something exceeds (1 − 10⁻⁶) of its limit,
-   the speed cap is lowered around it (:func:`_lowered_cap`; the first time, every dip of
-   the timing is also held flat over the smoothing's reach, :func:`_held_dips`) and TOPP-RA
-   re-solves, up to 4 times; then a uniform dilation t → k_d t (q̇ / k_d, q̈ / k_d², q⃛ /
+   the speed cap is lowered around it (:func:`_lowered_cap`) and TOPP-RA re-solves, up to
+   4 times; then a uniform dilation t → k_d t (q̇ / k_d, q̈ / k_d², q⃛ /
    k_d³) removes what is left, up to 30 times. The stream returned is within every limit
    (≤ limit, with the margin of 10⁻⁶ of it in the loop so that another evaluation order of
    the same differences stays within), otherwise NotConverged with the worst ratio.
@@ -86,7 +85,7 @@ __all__ = ["controller_view", "jerk_limited"]
 
 _THETA = 0.8  # of J: the path-curvature jerk ṡ³ |q‴| allowed by the speed cap
 _THETA_JUMP = 0.6  # of J dt: the acceleration jump Δq'' ṡ² allowed at a knot where q'' jumps
-_SPREAD = 1.5  # reach of the speed cap's spreading, in filter widths (× ṡ)
+_SPREAD = 1.0  # reach of the speed cap's spreading: the smoothing window (× ṡ)
 _WIDTH = 1.02  # filter width over 2 max(A / J): the smoothed switches stay 2 % inside J
 _MARGIN = 1e-6  # the loop makes every ratio ≤ 1 − _MARGIN
 _CAP_ROUNDS = 4  # TOPP-RA re-solves with a lowered speed cap
@@ -463,8 +462,6 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
         if rounds <= _CAP_ROUNDS:
             reach = math.ceil(_SPREAD * window * dilation / dt) + 1
             cap = _lowered_cap(grid, sd, cap, sigma, factor, reach=reach)
-            if rounds == 1:  # the first repair also holds every dip of the timing (_held_dips)
-                cap = np.minimum(cap, _held_dips(grid, sd**2, _SPREAD * window))
             sd = solve(cap)
             solves += 1
         else:
@@ -529,18 +526,3 @@ def _lowered_cap(grid, sd, cap, sigma, factor, *, reach: int) -> np.ndarray:
     f[:-1] = np.minimum(f[:-1], on_segment)
     f[1:] = np.minimum(f[1:], on_segment)
     return np.where(f < 1.0, np.minimum(cap, sd**2 * f), cap)
-
-
-def _held_dips(grid: np.ndarray, x: np.ndarray, reach: float) -> np.ndarray:
-    """Return a speed cap (M,) that holds each interior local minimum x_i of a timing over ±reach √x_i in s.
-
-    A dip of ṡ² narrower than the smoothing window is averaged with the faster timing
-    around it, so that the smoothed motion passes the dip faster than the timing did (at
-    a reversal, where only q''ṡ² remains of the acceleration, by several per cent): held
-    flat over the distance the motion covers in ``reach`` seconds there, the average sees
-    it alone. Elsewhere (the ends included) no cap (_BIG).
-    """
-    inner = np.zeros(len(x), dtype=bool)
-    inner[1:-1] = (x[1:-1] <= x[:-2]) & (x[1:-1] <= x[2:])
-    dips = np.where(inner, x, _BIG)
-    return _spread(grid, dips, np.where(inner, reach * np.sqrt(x), 0.0))
