@@ -179,9 +179,10 @@ def run_family(seed, count):
     A path limited to the position limits (``limited_pieces`` > 0) is only C¹ at the ends
     of its limited pieces: its joint acceleration steps there at any speed, which a jerk
     limit allows only slowly, so the ratio to TOPP-RA (which passes with the step) is not
-    asserted on those; their limits are. TOPP-RA alone finds no timing of some one-joint
-    paths that turn on a limit (toppra, with the joint's q' = 0 at a gridpoint); the
-    jerk-limited retiming is checked there too.
+    asserted on those; their limits are. TOPP-RA alone finds no timing of some of them:
+    where every joint turns at the same waypoint (all slopes limited to 0: a cusp of the
+    path), its grid refinement does not reduce the predicted overshoot and the refined grid
+    ends ill-conditioned (InfeasibleProblem); the jerk-limited retiming is checked there too.
     """
     rng = np.random.default_rng(seed)
     ratios = []
@@ -191,8 +192,8 @@ def run_family(seed, count):
         check_stream(timed, W, v, a, j, lower=lower, upper=upper)
         try:
             reference = retime(W, v_max=v, a_max=a, lower=lower, upper=upper)
-        except InfeasibleProblem:  # TOPP-RA alone, on a one-joint path turning on a limit
-            assert W.shape[1] == 1 and lower is not None
+        except InfeasibleProblem:  # TOPP-RA alone, on a path with a cusp at a limited knot
+            assert lower is not None and timed.info["limited_pieces"] > 0
             continue
         ratio = timed.duration / reference.duration
         if timed.info["limited_pieces"] == 0:
@@ -321,3 +322,54 @@ def test_three_waypoints_turning_on_both_limits():
         timed = retime(W, v_max=1.0, a_max=5.0, j_max=j_max, lower=lower, upper=upper)
         assert timed.info["limited_pieces"] == 2
         assert np.all(timed.q >= lower - 1e-12) and np.all(timed.q <= upper + 1e-12)
+
+
+# a near-collinear path that needs one repair (a TOPP-RA re-solve under a lowered cap)
+WIGGLY = np.array(
+    [
+        [0.0002, 0.0017], [-0.0335, -0.027], [-0.0575, -0.0719], [-0.08, -0.107],
+        [-0.1093, -0.1549], [-0.1409, -0.1805], [-0.1679, -0.2225], [-0.1998, -0.2523],
+        [-0.2188, -0.2952], [-0.2483, -0.3294], [-0.2788, -0.3665], [-0.3023, -0.4006],
+    ]
+)  # fmt: skip
+
+
+def test_a_repaired_stream_is_verified_and_an_unrepaired_one_refused(monkeypatch):
+    import planner.timing.jerk as jerk
+    from planner.errors import NotConverged
+
+    timed = retime(WIGGLY, v_max=1.0, a_max=8.0, j_max=3000.0)
+    assert timed.info["rounds"] > 1 and timed.info["solves"] > 1
+    check_stream(timed, WIGGLY, 1.0, 8.0, 3000.0)
+    monkeypatch.setattr(jerk, "_CAP_ROUNDS", 0)
+    monkeypatch.setattr(jerk, "_DILATIONS", 0)
+    with pytest.raises(NotConverged, match="worst ratio 1.0"):
+        retime(WIGGLY, v_max=1.0, a_max=8.0, j_max=3000.0)
+
+
+def test_a_long_motion_keeps_its_digits():
+    """A 60 s motion: 61,000 samples of positions up to 30 rad, the jerk of their differences.
+
+    Cruising at the velocity limit the controller's jerk is rounding noise only (the
+    positions' rounding alone, ~1e-14 rad, is ~1e-4 rad/s³ in third differences at 1 kHz).
+    """
+    W = np.array([[0.0, 0.0], [30.0, -20.0]])
+    timed = retime(W, v_max=0.5, a_max=5.0, j_max=2000.0)
+    assert 60.0 < timed.duration < 62.0
+    v, a, j, _ = controller_view(timed.q, DT)
+    assert np.max(np.abs(v) / 0.5) <= LIMIT and np.max(np.abs(a) / 5.0) <= LIMIT
+    assert np.max(np.abs(j) / 2000.0) <= LIMIT
+    cruise = slice(len(j) // 4, 3 * len(j) // 4)
+    assert np.max(np.abs(j[cruise])) < 1e-2
+    np.testing.assert_array_equal(timed.q[-1], W[-1])
+
+
+def test_trajectory_input_and_the_arm():
+    import planner as pl
+
+    arm = pl.robots.hoap2()
+    q0, q1 = np.array([0.3, 0.2, 0.1, 0.8]), np.array([0.6, 0.1, 0.3, 1.2])
+    path = pl.Trajectory(np.linspace(0, 1, 5), np.linspace(q0, q1, 5))
+    timed = retime(path, v_max=1.0, a_max=4.0, j_max=1000.0, arm=arm)
+    np.testing.assert_allclose(timed.x, arm.fk_batch(timed.q)[:, :3, 3])
+    check_stream(timed, path.q, 1.0, 4.0, 1000.0, lower=arm.lower, upper=arm.upper)

@@ -49,8 +49,9 @@ is new. V, A, J below are a joint's velocity, acceleration and jerk limits.
    unchanged. The C² cubic spline through the samples (clamped: q̇ = 0 at both ends,
    :func:`_knot_states`), the trajectory's exact motion between samples, is then checked
    exactly (:func:`_polynomial_ratios`). Where something exceeds (1 − 10⁻⁶) of its limit,
-   the speed cap is lowered around it (:func:`_lowered_cap`) and TOPP-RA re-solves, up to
-   4 times; then a uniform dilation t → k_d t (q̇ / k_d, q̈ / k_d², q⃛ /
+   TOPP-RA re-solves with, around it (:func:`_grid_factors`), a lower speed cap (a velocity
+   or jerk excess) or lower acceleration limits (an acceleration or band excess:
+   :func:`_excess_factors`), up to 4 times; then a uniform dilation t → k_d t (q̇ / k_d, q̈ / k_d², q⃛ /
    k_d³) removes what is left, up to 30 times. The stream returned is within every limit
    (≤ limit, with the margin of 10⁻⁶ of it in the loop so that another evaluation order of
    the same differences stays within), otherwise NotConverged with the worst ratio.
@@ -214,8 +215,11 @@ def _polynomial_ratios(knots: KnotStates, dt: float, v_max, a_max, j_max, limits
 
 
 @functools.lru_cache(maxsize=1)
-def _cap_class():
-    """Return the toppra constraint class of the velocity limits with a speed cap, built on first use."""
+def _constraint_classes():
+    """Return toppra constraint classes: the velocity limits with a speed cap, local acceleration limits.
+
+    Built on first use (toppra imported then).
+    """
     from toppra.constraint.linear_constraint import LinearConstraint
 
     class VelocityCap(LinearConstraint):
@@ -238,7 +242,32 @@ def _cap_class():
             )
             return None, None, None, None, None, None, xbound
 
-    return VelocityCap
+    class LocalAcceleration(LinearConstraint):
+        """|q'_j(s_i) u + q''_j(s_i) x| ≤ α_i A_j: the joint acceleration limits scaled per gridpoint.
+
+        As rows (q'/α_i) u + (q''/α_i) x within ±A_j, so that F and g stay the same at
+        every gridpoint; toppra's interpolated discretization, as its own joint
+        acceleration constraint.
+        """
+
+        def __init__(self, a_max: np.ndarray, alpha: np.ndarray):
+            super().__init__()
+            self.a_max, self.alpha, self.dof = a_max, alpha, len(a_max)
+            self.identical = True
+
+        def compute_constraint_params(self, path, gridpoints):
+            from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
+
+            scale = 1.0 / self.alpha[:, None]
+            dq, ddq = path(gridpoints, 1) * scale, path(gridpoints, 2) * scale
+            n = self.dof
+            F = np.vstack([np.eye(n), -np.eye(n)])
+            g = np.concatenate([self.a_max, self.a_max])
+            return canlinear_colloc_to_interpolate(
+                dq, ddq, np.zeros_like(dq), F, g, None, None, gridpoints, identical=True
+            )
+
+    return VelocityCap, LocalAcceleration
 
 
 def _speed_limit_curve(spline, grid: np.ndarray, v_max, a_max, j_max, dt: float) -> np.ndarray:
@@ -382,21 +411,25 @@ class _Timing:
         return np.clip((inside + after) / w, 0.0, 1.0)
 
 
-def _excess_factor(ratios: tuple[np.ndarray, ...]) -> np.ndarray:
-    """Return per sample (N + 1,) the speed factor f < 1 that its excess asks for, 1 where within.
+def _excess_factors(ratios: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Return per sample (N + 1,) the speed and acceleration factors its excess asks for (1 where within).
 
-    A sample exceeds where a ratio r_v, r_a, r_j (N + 1,) (the largest over the joints)
-    is above 1 − _MARGIN or the band entry above 1. There f = _CAP_SHRINK min(1/r_v²,
-    1/r_a, r_j^(−2/3)) (a
-    speed factor √f scales q̇ by about √f, q̈ by f and q⃛ by f^(3/2)), at most
-    _BAND_SHRINK where the band is exceeded, at most _CAP_SHRINK anyway.
+    A sample exceeds where a ratio r_v, r_a, r_j (N + 1,) (the largest over the joints) is
+    above 1 − _MARGIN, or the band entry b above 1. The speed factor f_s = _CAP_SHRINK
+    min(1/r_v², r_j^(−2/3)) lowers the speed cap there (ṡ² → f_s ṡ² scales q̇ by about
+    √f_s and the curvature's jerk q‴ṡ³ by f_s^(3/2)); the acceleration factor f_a =
+    _CAP_SHRINK min(1/r_a, 1/b) lowers TOPP-RA's acceleration limits there (a lower
+    speed would put a new dip into the timing, whose smoothing errs again).
     """
     rv, ra, rj, band = ratios
     with np.errstate(divide="ignore"):
-        f = _CAP_SHRINK * np.minimum(np.minimum(1.0 / rv**2, 1.0 / ra), rj ** (-2.0 / 3.0))
-    f = np.minimum(np.where(band > 1.0, _BAND_SHRINK, _CAP_SHRINK), f)
-    over = (np.maximum(np.maximum(rv, ra), rj) > 1.0 - _MARGIN) | (band > 1.0)
-    return np.where(over, f, 1.0)
+        speed = _CAP_SHRINK * np.minimum(1.0 / rv**2, rj ** (-2.0 / 3.0))
+        accel = _CAP_SHRINK * np.minimum(1.0 / ra, 1.0 / band)
+    speed_over = np.maximum(rv, rj) > 1.0 - _MARGIN
+    accel_over = (ra > 1.0 - _MARGIN) | (band > 1.0)
+    return np.where(speed_over, np.minimum(speed, _CAP_SHRINK), 1.0), np.where(
+        accel_over, np.minimum(accel, _CAP_SHRINK), 1.0
+    )
 
 
 def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits, arm) -> Trajectory:
@@ -412,7 +445,7 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
     window = w + (_AVERAGE - 1) * dt  # the smoothing's whole reach in time
     v_topp = v_max * np.maximum(1.0 - _BAND * a_max**2 / (j_max * v_max), _MIN_BETA)
     a_topp = a_max * _ALPHA
-    cap_class = _cap_class()
+    cap_class, acceleration_class = _constraint_classes()
     constraints = [_constraints(tuple(v_topp), tuple(a_topp))[1]]  # acceleration; the velocity's in the cap
     last: list[np.ndarray] = []  # the speed cap of the last grid solved
 
@@ -422,10 +455,11 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
         return [cap_class(v_topp, last[0])]
 
     grid, sd, overshoot, solves = _solve(spline, path.grid, constraints, v_topp, a_topp, extra=speed_cap)
+    alpha = np.ones(len(grid))  # the repairs' local acceleration factors (of a_topp)
 
-    def solve(cap):
-        """TOPP-RA under ``cap`` on the grid, its overshoot between gridpoints dilated away."""
-        sd = _solve_once(spline, grid, constraints + [cap_class(v_topp, cap)])
+    def solve(cap, alpha):
+        """TOPP-RA under ``cap`` and α a_topp on the grid, its overshoot between gridpoints dilated away."""
+        sd = _solve_once(spline, grid, [acceleration_class(a_topp, alpha), cap_class(v_topp, cap)])
         overshoot, _ = _segment_errors(spline, grid, sd, v_topp, a_topp)
         return sd / max(1.0, float(np.max(overshoot)) * (1.0 + 1e-4))
 
@@ -435,8 +469,8 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
     for rounds in range(1, _CAP_ROUNDS + _DILATIONS + 2):
         t, sigma, q = _stream(path, _Timing(grid, sd), w, dilation, dt)
         ratios, checked = _checked(t, q, v_max, a_max, j_max, limits)
-        factor = _excess_factor(ratios)
-        if checked is not None and np.all(factor == 1.0):
+        speed, accel = _excess_factors(ratios)
+        if checked is not None and np.all(speed == 1.0) and np.all(accel == 1.0):
             knots, spline_excess = checked
             rv, ra, rj, _ = (float(np.max(r)) for r in ratios)
             info = RetimeInfo(
@@ -461,8 +495,10 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
             return Trajectory(t, q, qd=knots.qd, qdd=knots.qdd, arm=arm, info=info, cubic=knots)
         if rounds <= _CAP_ROUNDS:
             reach = math.ceil(_SPREAD * window * dilation / dt) + 1
-            cap = _lowered_cap(grid, sd, cap, sigma, factor, reach=reach)
-            sd = solve(cap)
+            f_speed = _grid_factors(grid, sigma, speed, reach=reach)
+            cap = np.where(f_speed < 1.0, np.minimum(cap, sd**2 * f_speed), cap)
+            alpha = alpha * _grid_factors(grid, sigma, accel, reach=reach)
+            sd = solve(cap, alpha)
             solves += 1
         else:
             rv, ra, rj, band = (float(np.max(r)) for r in ratios)
@@ -489,7 +525,7 @@ def _checked(t: np.ndarray, q: np.ndarray, v_max, a_max, j_max, limits):
     """
     dt = float(t[1] - t[0])
     ratios = _stream_ratios(q, dt, v_max, a_max, j_max)
-    if np.any(_excess_factor(ratios) < 1.0):
+    if any(np.any(f < 1.0) for f in _excess_factors(ratios)):
         return ratios, None
     knots = _knot_states(t, q)
     *steps, excess = _polynomial_ratios(knots, dt, v_max, a_max, j_max, limits)
@@ -508,12 +544,11 @@ def _checked(t: np.ndarray, q: np.ndarray, v_max, a_max, j_max, limits):
     return (*folded, ratios[3]), (knots, None if excess is None else max(excess, 0.0))
 
 
-def _lowered_cap(grid, sd, cap, sigma, factor, *, reach: int) -> np.ndarray:
-    """Return the speed cap lowered where the samples exceed: x_cap,i ← min(x_cap,i, ṡ_i² f_i).
+def _grid_factors(grid: np.ndarray, sigma: np.ndarray, factor: np.ndarray, *, reach: int) -> np.ndarray:
+    """Return per gridpoint (M,) the smallest factor of the samples that bear on it.
 
-    f_i the smallest factor (:func:`_excess_factor`) of the samples within ``reach``
-    samples of where the smoothed timing σ passes gridpoint i, and of the samples whose σ
-    lies on one of the two grid segments at gridpoint i.
+    Those within ``reach`` samples of where the smoothed timing σ passes gridpoint i, and
+    those whose σ lies on one of the two grid segments at gridpoint i.
     """
     from scipy.ndimage import minimum_filter1d
 
@@ -525,4 +560,4 @@ def _lowered_cap(grid, sd, cap, sigma, factor, *, reach: int) -> np.ndarray:
     np.minimum.at(on_segment, segment, factor)
     f[:-1] = np.minimum(f[:-1], on_segment)
     f[1:] = np.minimum(f[1:], on_segment)
-    return np.where(f < 1.0, np.minimum(cap, sd**2 * f), cap)
+    return f
