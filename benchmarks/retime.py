@@ -12,8 +12,10 @@ run and order:
 * **ruckig** (the free version, state to state): one time-optimal jerk-limited motion per
   segment between consecutive waypoints, at rest at each (phase-synchronized: along the
   straight segment), the durations summed. Its free version computes trajectories through
-  intermediate waypoints only through a cloud service: tried offline here, it prints that it
-  cannot reach the server and raises (recorded below);
+  intermediate waypoints only by sending the problem to its maker's cloud service (ruckig's
+  documentation: intermediate waypoints need Ruckig Pro or the cloud API, the default of the
+  PyPI build); this machine has no network beyond the package registries, so that mode is
+  not run here;
 * **ours**: ``retime(path, v_max, a_max, j_max=5000)``.
 
 Durations are compared with TOPP-RA's (same path, same velocity and acceleration limits).
@@ -26,14 +28,13 @@ time.perf_counter), medians; the machine's load average before and after.
 from __future__ import annotations
 
 import argparse
-import io
 import os
 import time
-from contextlib import redirect_stdout
 
 import numpy as np
 
 from planner.timing import retime
+from planner.trajectory import Trajectory
 
 FR3_V = np.array([2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0])
 FR3_A = np.full(7, 10.0)
@@ -84,25 +85,6 @@ def ruckig_segments(W: np.ndarray):
     return total, time.process_time() - c0, time.perf_counter() - t0
 
 
-def ruckig_waypoints_offline(W: np.ndarray) -> str:
-    """What the free ruckig does with intermediate waypoints offline: its output and its error."""
-    from ruckig import InputParameter, Ruckig, Trajectory
-
-    out = io.StringIO()
-    try:
-        with redirect_stdout(out):
-            otg, inp, traj = Ruckig(7, DT, len(W)), InputParameter(7), Trajectory(7, len(W))
-            inp.current_position, inp.target_position = list(W[0]), list(W[-1])
-            inp.intermediate_positions = [list(w) for w in W[1:-1]]
-            inp.max_velocity, inp.max_acceleration, inp.max_jerk = list(FR3_V), list(FR3_A), list(FR3_J)
-            result = otg.calculate(inp, traj)
-        outcome = f"returned {result}, duration {traj.duration:.3f} s"
-    except Exception as exc:  # noqa: BLE001 - its error is what is recorded
-        outcome = f"raised {type(exc).__name__} {str(exc).strip()!r}"
-    printed = " / ".join(line.strip() for line in out.getvalue().splitlines() if line.strip())
-    return f'{outcome}; printed "{printed}"'
-
-
 def timed(f):
     c0, t0 = time.process_time(), time.perf_counter()
     value = f()
@@ -117,6 +99,10 @@ def run(paths: int, waypoints: int, seed: int):
         topp, topp_cpu, topp_wall = timed(lambda W=W: retime(W, v_max=FR3_V, a_max=FR3_A))
         ours, ours_cpu, ours_wall = timed(lambda W=W: retime(W, v_max=FR3_V, a_max=FR3_A, j_max=FR3_J))
         ruck, ruck_cpu, ruck_wall = ruckig_segments(W)
+        # the part of our time that is the Trajectory's own check of the cubic it is given
+        _, check_cpu, _ = timed(
+            lambda ours=ours: Trajectory(ours.t, ours.q, qd=ours.qd, qdd=ours.qdd, cubic=ours.cubic)
+        )
         topp_dt = float(topp.t[1] - topp.t[0])
         rows.append(
             dict(
@@ -131,6 +117,7 @@ def run(paths: int, waypoints: int, seed: int):
                 topp_wall=topp_wall,
                 ours_cpu=ours_cpu,
                 ours_wall=ours_wall,
+                check_cpu=check_cpu,
                 ruckig_cpu=ruck_cpu,
                 ruckig_wall=ruck_wall,
                 solves=ours.info["solves"],
@@ -152,7 +139,6 @@ def main() -> None:
     load_before = os.getloadavg()
     W = np.cumsum(np.random.default_rng(0).normal(scale=0.3, size=(10, 7)), axis=0)
     retime(W, v_max=FR3_V, a_max=FR3_A, j_max=FR3_J)  # imports and first-use builds out of the timings
-    offline = ruckig_waypoints_offline(W)
     results = {k: run(args.paths, k, args.seed + k) for k in args.waypoints}
     load_after = os.getloadavg()
 
@@ -178,22 +164,24 @@ def main() -> None:
         )
     lines += [
         "",
-        "| waypoints | ours CPU [ms] | ours wall [ms] | TOPP-RA CPU [ms] | TOPP-RA wall [ms] |"
-        " ours / TOPP-RA CPU | ruckig segments CPU [ms] | TOPP-RA solves (ours), mean |"
-        " verification rounds, mean |",
-        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| waypoints | ours CPU [ms] | ours wall [ms] | of ours: Trajectory's cubic check, CPU [ms] |"
+        " TOPP-RA CPU [ms] | TOPP-RA wall [ms] | ours / TOPP-RA CPU | ruckig segments CPU [ms] |"
+        " TOPP-RA solves (ours), mean | verification rounds, mean |",
+        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for k, r in results.items():
         lines.append(
             f"| {k} | {1e3 * med(r['ours_cpu']):.1f} | {1e3 * med(r['ours_wall']):.1f} |"
+            f" {1e3 * med(r['check_cpu']):.1f} |"
             f" {1e3 * med(r['topp_cpu']):.1f} | {1e3 * med(r['topp_wall']):.1f} |"
             f" {med(r['ours_cpu'] / r['topp_cpu']):.2f} | {1e3 * med(r['ruckig_cpu']):.2f} |"
             f" {r['solves'].mean():.2f} | {r['rounds'].mean():.2f} |"
         )
     lines += [
         "",
-        "Medians over the paths; times per call. ruckig with the 10-waypoint path's intermediate"
-        f" waypoints, offline: {offline}.",
+        "Medians over the paths; times per call. ruckig through intermediate waypoints is not"
+        " measured: its free version sends that problem to its maker's cloud service (ruckig's"
+        " documentation), and it is not run here, offline.",
         "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before,"
         f" {load_after[0]:.2f} after.",
