@@ -15,13 +15,13 @@ Because the proxy spheres contain the exact shapes, a proxy distance never excee
 distance of its pair where it is positive: an exact pair whose proxy minimum is ≥ the margin is
 free without asking the exact model. That is the broadphase of :meth:`in_collision`, with
 a second screen that proves contacts (a witness point of one side, a vertex or a corner, inside
-the other side's solid by more than the margin): only the pairs neither screen decides go to
-coal, nearest first, stopping at the first contact.
+the other side's solid by more than the margin) and a third, a separation certificate found by
+GJK on the shapes' support functions (:func:`planner.collision.distance.gjk`): only the
+pairs none of them decides go to coal, nearest first, stopping at the first contact.
 """
 
 from __future__ import annotations
 
-import importlib
 from typing import NamedTuple, NoReturn
 
 import numpy as np
@@ -121,7 +121,8 @@ class CollisionModel:
 
     Notes
     -----
-    Not thread-safe: the model keeps one workspace (share it across processes, not threads).
+    Not thread-safe: the model keeps one workspace; use one per thread. It pickles as its arm,
+    scene and margin (rebuilt on the other side), so it can be sent to worker processes.
     """
 
     def __init__(self, arm, scene=None, *, margin: float = 0.0):
@@ -187,53 +188,74 @@ class CollisionModel:
         clouds += [distance.witness_points(s) for _, shapes in objects for s in shapes]
         cloud_joint = [b.joint for b in bodies] + [0] * (len(clouds) - len(bodies))
         body_solid: dict[int, list[int]] = {}
+        supports = solids[:]  # the world's shapes, then every shape of the bodies in pairs
+        body_support: dict[int, range] = {}
         for i in sorted({a for _, a, _ in exact} | {b for kind, _, b in exact if kind == "self"}):
-            joint = bodies[i].joint
-            own = [distance.solid_of(s, joint) for s in bodies[i].shapes if s.kind != "mesh" or s.convex]
-            body_solid[i] = list(range(len(solids), len(solids) + len(own)))
-            solids += own
-        pairs: list[tuple[int, int, int]] = []
+            own = [distance.solid_of(s, bodies[i].joint) for s in bodies[i].shapes]
+            body_support[i] = range(len(supports), len(supports) + len(own))
+            supports += own
+            exact_own = [s for s in own if s.exact]
+            body_solid[i] = list(range(len(solids), len(solids) + len(exact_own)))
+            solids += exact_own
+        # the kernel numbers the spheres body by body: internal sphere i is proxy sphere order[i]
+        order = np.argsort(proxy.body, kind="stable")
+        first = np.searchsorted(proxy.body[order], np.arange(len(bodies) + 1))
+        blocks: list[tuple[int, int, int, int, int]] = []
         proxy_pairs: list[ProxyPair] = []
         records: list[ExactPair] = []
-        starts, tests = [0], []
+        tests = []
+        sides = []
+        self._convex: list[bool] = []  # per exact pair: each side one convex solid
         for e, (kind, a, b) in enumerate(exact):
-            first = len(pairs)
+            one = body_support[a]
+            other = range(shape_solid[b][0], shape_solid[b][-1] + 1) if kind == "world" else body_support[b]
+            convex = len(one) == len(other) == 1 and supports[one[0]].exact and supports[other[0]].exact
+            sides.append((one.start, one.stop, other.start, other.stop, int(convex)))
+            self._convex.append(bool(convex))
+            start = len(proxy_pairs)
             if kind == "world":
-                for s in spheres_of[a]:
-                    for k, solid in enumerate(shape_solid[b]):
-                        pairs.append((0, s, solid))
-                        proxy_pairs.append(ProxyPair("world", int(s), b, k, e))
+                k0 = shape_solid[b][0]
+                blocks.append((0, first[a], first[a + 1], k0, k0 + len(shape_solid[b])))
+                proxy_pairs += [
+                    ProxyPair("world", int(s), b, k, e)
+                    for s in spheres_of[a]
+                    for k in range(len(shape_solid[b]))
+                ]
                 names = (bodies[a].name, objects[b][0])
                 tests.append(
                     [(a, k, False) for k in shape_solid[b] if solids[k].exact]
                     + [(c, k, True) for c in world_cloud[b] for k in body_solid[a]]
                 )
             else:
-                for s in spheres_of[a]:
-                    for t in spheres_of[b]:
-                        pairs.append((1, s, t))
-                        proxy_pairs.append(ProxyPair("self", int(s), int(t), 0, e))
+                blocks.append((1, first[a], first[a + 1], first[b], first[b + 1]))
+                proxy_pairs += [
+                    ProxyPair("self", int(s), int(t), 0, e) for s in spheres_of[a] for t in spheres_of[b]
+                ]
                 names = (bodies[a].name, bodies[b].name)
                 tests.append([(a, k, True) for k in body_solid[b]] + [(b, k, True) for k in body_solid[a]])
-            starts.append(len(pairs))
-            records.append(ExactPair(kind, a, b, names, range(first, len(pairs))))
+            records.append(ExactPair(kind, a, b, names, range(start, len(proxy_pairs))))
         self.pairs = tuple(records)
         self.proxy_pairs = tuple(proxy_pairs)
         layout = distance.Layout(
             self.arm.joints,
-            [bodies[i].joint for i in proxy.body],
-            proxy.centers,
-            proxy.radii,
+            [bodies[i].joint for i in proxy.body[order]],
+            proxy.centers[order],
+            proxy.radii[order],
             solids,
-            pairs,
-            starts,
+            blocks,
             tests,
             cloud_joint,
             clouds,
+            supports,
+            sides,
         )
         self.kernel = distance.Kernel(layout, distance.library())
         self._callbacks: list = []
         self.exact = ExactModel(self.arm, bodies, objects, exact, margin=self.margin)
+
+    def __reduce__(self):
+        """Pickle as (arm, scene, margin): rebuilt on unpickling (the kernel holds raw pointers)."""
+        return (_rebuild, (self.arm, self.scene, self.margin))
 
     def __repr__(self) -> str:
         """Return a one-line summary: the arm, the pair counts, the margin."""
@@ -301,8 +323,11 @@ class CollisionModel:
         Q = as_matrix(Q, (-1, self.arm.n), "Q", bound=MAX_MAGNITUDE, cap=MAX_BATCH)
         status = self.kernel.screen_batch(Q, self.margin)
         out = status == 1
-        for k in np.flatnonzero(status == 2):
-            out[k] = self._screened(np.ascontiguousarray(Q[k]))
+        undecided = np.flatnonzero(status == 2)
+        if undecided.size:
+            with silenced():  # once for the loop (the inner uses are a counter)
+                for k in undecided:
+                    out[k] = self._screened(np.ascontiguousarray(Q[k]))
         return out
 
     def clearance(self, q) -> float:
@@ -329,9 +354,11 @@ class CollisionModel:
     def pair_lower_bounds(self, q, *, threshold: float | None = None) -> np.ndarray:
         """Per exact pair, a proven lower bound ℓ_e(q) [m] on the distance between its shapes.
 
-        ℓ_e is the pair's proxy minimum where that is ≥ ``threshold`` (default the margin), else
-        max(proxy minimum, coal's distance − DISTANCE_TOL) (coal's distance is ≤ 0 in contact).
-        The distance bounded is the unsigned one (0 when the shapes touch or overlap).
+        ℓ_e is the pair's proxy minimum where that is ≥ ``threshold`` [m] (default the margin;
+        ``inf``: never). Below it, the exact distance less its solver's tolerance: for two convex
+        solids, the kernel's GJK bound (converged to 10⁻¹² relative, less 10⁻⁹ m); otherwise
+        max(proxy minimum, GJK bound on the convex hulls, coal's distance − DISTANCE_TOL). The
+        distance bounded is the unsigned one (0 when the shapes touch or overlap).
 
         Returns
         -------
@@ -339,12 +366,17 @@ class CollisionModel:
             In the order of :attr:`pairs`.
         """
         q = self._q(q)
-        cut = self.margin if threshold is None else check_number(threshold, "threshold [m]", max=MAX_LENGTH)
-        low = self.kernel.minima(q)
+        if threshold is None:
+            cut = self.margin
+        elif isinstance(threshold, (int, float, np.floating)) and threshold == np.inf:
+            cut = np.inf  # the exact distance of every pair
+        else:
+            cut = check_number(threshold, "threshold [m]", max=MAX_LENGTH)
+        low = self.kernel.minima(q, cut)
         if low is None:
             self._refuse(q)
-        need = np.flatnonzero(low < cut)
-        if need.size:
+        need = [e for e in np.flatnonzero(low < cut) if not self._convex[e]]
+        if need:
             with silenced():
                 self.exact.place(q)
                 for e in need:
@@ -370,6 +402,7 @@ class CollisionModel:
         -------
         d : ndarray (P,) or (len(pairs),)
         J : ndarray (P, n) or (len(pairs), n)
+            Column-major (Fortran order: the kernel writes each column of a block contiguously).
         """
         q = self._q(q)
         idx = None if pairs is None else self._pair_index(pairs)
@@ -393,9 +426,18 @@ class CollisionModel:
         return fn
 
     def certify(self, trajectory, **options):
-        """Certify a motion's clearance: :func:`planner.collision.certificate.certify` (self, ...)."""
-        certificate = importlib.import_module("planner.collision.certificate")
-        return certificate.certify(self, trajectory, **options)
+        """Certify a motion's clearance: :func:`planner.collision.certificate.certify` (self, ...).
+
+        Returns a :class:`~planner.collision.certificate.Certificate`; ``options`` are those of
+        ``certify`` (``tol``, ``exact_within``, ``max_evaluations``).
+        """
+        from planner.collision.certificate import certify
+
+        return certify(self, trajectory, **options)
+
+
+def _rebuild(arm, scene, margin: float) -> CollisionModel:
+    return CollisionModel(arm, scene, margin=margin)
 
 
 def _distance_callback(model: CollisionModel, name: str):

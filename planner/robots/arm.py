@@ -45,6 +45,7 @@ from planner.kinematics.dh import DHTable
 if TYPE_CHECKING:
     from planner.collision.bodies import ArmGeometry
     from planner.collision.geometry import GeometrySource
+    from planner.robots.capsules import CapsuleGeometry
 
 __all__ = ["Arm", "JointAxis"]
 
@@ -106,10 +107,11 @@ class Arm:
         (:func:`planner.robots.from_urdf` passes them). None: the arm states none. The
         controllers, the optimizer and the retiming use them as their default velocity
         bound.
-    geometry : ArmGeometry or GeometrySource, optional
+    geometry : ArmGeometry, GeometrySource or CapsuleGeometry, optional
         The arm's collision geometry, or where to read it on first use of
         :attr:`geometry` (:func:`planner.robots.from_urdf` passes a
-        :class:`~planner.collision.geometry.GeometrySource`). None: the arm has none.
+        :class:`~planner.collision.geometry.GeometrySource`, the built-in arms a
+        :class:`~planner.robots.capsules.CapsuleGeometry`). None: the arm has none.
 
     Attributes
     ----------
@@ -133,7 +135,7 @@ class Arm:
         name: str = "arm",
         dh: DHTable | None = None,
         v_max=None,
-        geometry: ArmGeometry | GeometrySource | None = None,
+        geometry: ArmGeometry | GeometrySource | CapsuleGeometry | None = None,
     ):
         if not isinstance(model, pin.Model):
             raise InvalidInput(f"model: expected a pinocchio.Model, got a {type(model).__name__}")
@@ -232,6 +234,21 @@ class Arm:
             geometry=self.__dict__.get("_geometry", self._geometry_source),
         )
 
+    def with_geometry(self, geometry: ArmGeometry | None) -> Arm:
+        """Return the same arm with another collision geometry (e.g. a proxy fitted otherwise).
+
+        ``geometry``: an :class:`~planner.collision.ArmGeometry` whose bodies are on joints 0 … n,
+        or None for none. e.g. ``arm.with_geometry(dataclasses.replace(arm.geometry,
+        proxy=fit_proxy(arm.geometry.bodies, budget=256)))``.
+        """
+        from planner.collision.bodies import ArmGeometry
+
+        if geometry is not None and not isinstance(geometry, ArmGeometry):
+            raise InvalidInput(f"geometry: expected an ArmGeometry or None, got a {type(geometry).__name__}")
+        return Arm(
+            pin.Model(self._model), self.tip, name=self.name, dh=self.dh, v_max=self.v_max, geometry=geometry
+        )
+
     # -- numeric (Pinocchio) -------------------------------------------------------
     def check_q(self, q, name: str = "q") -> np.ndarray:
         """Validate a configuration: shape (n,), finite, numeric, within ±MAX_MAGNITUDE [rad or m].
@@ -308,12 +325,14 @@ def _geometry_argument(geometry, n: int):
     """Check the ``geometry`` argument: None, an ArmGeometry on joints 0 … n, or a source to load."""
     from planner.collision.bodies import ArmGeometry
     from planner.collision.geometry import GeometrySource
+    from planner.robots.capsules import CapsuleGeometry
 
-    if geometry is None or isinstance(geometry, GeometrySource):
+    if geometry is None or isinstance(geometry, (GeometrySource, CapsuleGeometry)):
         return geometry
     if not isinstance(geometry, ArmGeometry):
         raise InvalidInput(
-            f"geometry: expected an ArmGeometry, a GeometrySource or None, got a {type(geometry).__name__}"
+            "geometry: expected an ArmGeometry, a GeometrySource, a CapsuleGeometry or None, "
+            f"got a {type(geometry).__name__}"
         )
     bad = [b.name for b in geometry.bodies if b.joint > n]
     if bad:
