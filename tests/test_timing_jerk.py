@@ -373,3 +373,31 @@ def test_trajectory_input_and_the_arm():
     timed = retime(path, v_max=1.0, a_max=4.0, j_max=1000.0, arm=arm)
     np.testing.assert_allclose(timed.x, arm.fk_batch(timed.q)[:, :3, 3])
     check_stream(timed, path.q, 1.0, 4.0, 1000.0, lower=arm.lower, upper=arm.upper)
+
+
+def test_the_1khz_csv_is_the_stream_and_passes_the_limiter(tmp_path):
+    """The CSV for a 1 kHz controller (planner.export.write, read back here) holds the stream itself.
+
+    Its rows are the samples, 1 ms apart from 0; its positions are the samples to rounding,
+    and as commands they keep every limit and pass libfranka's limiter unchanged.
+    """
+    import csv
+
+    from planner import export
+
+    rng = np.random.default_rng(7)
+    W = np.cumsum(rng.normal(scale=0.3, size=(6, 7)), axis=0)
+    timed = retime(W, v_max=FR3_V, a_max=FR3_A, j_max=FR3_J)
+    export.write(timed, tmp_path / "fci.csv", rate=1000.0)
+    with open(tmp_path / "fci.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))[1:]
+    data = np.array(rows, dtype=float)
+    assert len(data) == len(timed.t)
+    np.testing.assert_allclose(data[:, 0], np.arange(len(data)) * DT, rtol=0, atol=1e-12)
+    q = data[:, 1:8]
+    assert np.max(np.abs(q - timed.q)) <= 1e-12
+    v, a, j, _ = controller_view(q, DT)
+    assert np.all(np.abs(v) <= FR3_V * LIMIT)
+    assert np.all(np.abs(a) <= FR3_A * LIMIT) and np.all(np.abs(j) <= FR3_J * LIMIT)
+    limited = rate_limited(q, FR3_V, np.full(7, FR3_A), np.full(7, FR3_J), DT)
+    assert np.max(np.abs(limited - q)) <= 1e-12 * (1.0 + np.max(np.abs(q)))
