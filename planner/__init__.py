@@ -1,6 +1,6 @@
 """planner: optimization-based motion planning of redundant robot arms."""
 
-from planner import control, ik, kinematics, metrics, problems, robots, timing, trajopt
+from planner import control, export, ik, kinematics, metrics, problems, robots, timing, trajopt, view
 from planner.errors import (
     InfeasibleProblem,
     InvalidInput,
@@ -11,6 +11,7 @@ from planner.errors import (
     SolverError,
     Unreachable,
 )
+from planner.planning import plan
 from planner.trajectory import Trajectory
 
 __all__ = [
@@ -23,7 +24,9 @@ __all__ = [
     "NotConverged",
     "PlannerWarning",
     "Trajectory",
+    "plan",
     "control",
+    "export",
     "ik",
     "kinematics",
     "metrics",
@@ -31,5 +34,6 @@ __all__ = [
     "robots",
     "timing",
     "trajopt",
+    "view",
 ]
 __version__ = "0.1.0"

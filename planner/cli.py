@@ -5,6 +5,8 @@
     planner compare [PROBLEM ...] [--out DIR] [--json] [--check]
     planner sweep PROBLEM [--samples N] [--seed S] [--param KEY=V1,V2,...]
                   [--workers K | --scheduler ADDRESS] [--out DIR] [--plots] [--check]
+    planner export TRAJ OUT [--rate HZ] [--tol RAD] [--joint-names A,B,...]
+    planner view TRAJ --robot URDF --tip LINK [--scene SCENE] --html OUT [--fps F] [--no-visual]
     planner demo
     planner --version
 
@@ -159,6 +161,27 @@ def _run(args, term) -> tuple[int, str]:
         out.commit([name])
     folder = os.path.join(args.out, name)
     return 0, f"{report.markdown([result])}\nwrote {count} files to {folder}"
+
+
+def _plan(args, term) -> tuple[int, str]:
+    """``planner plan``: solve a plan problem; write <name>.npz and <name>.csv; one summary line."""
+    from planner.planning import plan
+    from planner.planning.problem import load_plan
+
+    problem = load_plan(args.problem)
+    with _output(args.out) as out:
+        traj = plan(problem.arm, problem.scene, problem.start, problem.goal, dt=args.dt, **problem.options)
+        files = [f"{problem.name}.npz", f"{problem.name}.csv"]
+        for name in files:
+            traj.save(out.path(name))
+        out.commit(files)
+    r = traj.result
+    text = (
+        f"{problem.name}: {r.status}, motion {r.duration:.3f} s, joint jerk {r.cost:.4g} rad²/s⁵, "
+        f"certified clearance ≥ {1e3 * r.min_clearance:.2f} mm, planned in {r.planning_time:.2f} s; "
+        f"wrote {len(files)} files to {args.out}"
+    )
+    return 0, text
 
 
 def _runnable(names: list[str] | None) -> tuple[list, dict[str, str]]:
@@ -341,6 +364,45 @@ def _demo(args, term) -> tuple[int, str]:
     return 0, "\n".join(lines)
 
 
+def _load_trajectory(path: str):
+    """Read TRAJ (a saved Trajectory, .npz or .csv): InvalidInput (exit 2) when it is not one."""
+    from planner.trajectory import Trajectory
+
+    return Trajectory.load(path)
+
+
+def _export(args, term) -> tuple[int, str]:
+    from planner import export
+
+    traj = _load_trajectory(args.traj)
+    names = None if args.joint_names is None else args.joint_names.split(",")
+    chosen = export.write(traj, args.out, joint_names=names, rate=args.rate, tol=args.tol)
+    how = f"at {chosen.rate:g} Hz" if chosen.rate is not None else f"(the fewest within {chosen.tol:g} rad)"
+    return 0, (
+        f"wrote {args.out}: {len(chosen)} points {how} over {traj.duration:.6g} s; the controller's "
+        f"quintic between them stays within {chosen.max_deviation:.3g} rad of the trajectory (proven)"
+    )
+
+
+def _view(args, term) -> tuple[int, str]:
+    from planner import view
+    from planner.collision import Scene
+    from planner.robots import from_urdf
+
+    traj = _load_trajectory(args.traj)
+    arm = from_urdf(args.robot, tip=args.tip)
+    scene = None if args.scene is None else Scene.from_moveit(args.scene)
+    page = view.write_html(
+        traj, arm, args.html, scene=scene, urdf=args.robot, visual=args.visual, fps=args.fps
+    )
+    shown = (
+        "no certificate" if page.min_clearance is None else f"min clearance {1e3 * page.min_clearance:.2f} mm"
+    )
+    return 0, (
+        f"wrote {args.html}: {page.size / 1e6:.2f} MB, {page.frames} frames, {page.geometry} meshes, {shown}"
+    )
+
+
 class _Unmet(Exception):
     """``compare --check``: expectations not met (exit 1, after printing the report)."""
 
@@ -378,6 +440,17 @@ def _int_at_least(minimum: int):
 
 
 _positive_int, _nonnegative_int = _int_at_least(1), _int_at_least(0)
+
+
+def _positive_float(text: str) -> float:
+    """Parse a finite number > 0 (an argparse type), else raise a usage error."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
 
 
 _DESCRIPTION = """\
@@ -478,6 +551,54 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plots", action="store_true", help="write workspace maps and distributions")
     p.add_argument("--check", action="store_true", help="exit 1 when a [sweep.expect] quantile is not met")
     p.set_defaults(func=_sweep)
+
+    p = sub.add_parser(
+        "plan", help="plan a certified collision-free minimum-jerk motion (a problem file with [goal])"
+    )
+    p.add_argument("problem", help="a plan problem file (.toml): [robot], [start], [goal], [scene]")
+    p.add_argument("--out", default="planner-plan", help="output folder (default: planner-plan)")
+    p.add_argument(
+        "--dt", type=float, default=0.01, help="sample step of the written files [s] (default 0.01)"
+    )
+    p.set_defaults(func=_plan)
+
+    p = sub.add_parser(
+        "export", help="write a saved trajectory for a robot: ROS 2 JointTrajectory (.yaml, .json) or .csv"
+    )
+    p.add_argument("traj", metavar="TRAJ", help="a saved trajectory (.npz or .csv)")
+    p.add_argument("out", metavar="OUT", help="the file to write: .yaml, .json or .csv")
+    p.add_argument(
+        "--rate",
+        type=_positive_float,
+        metavar="HZ",
+        help="uniform points at this rate (default: the fewest points for .yaml/.json, 1000 Hz for .csv)",
+    )
+    p.add_argument(
+        "--tol",
+        type=_positive_float,
+        default=1e-6,
+        metavar="RAD",
+        help="bound of the fewest points (default 1e-6)",
+    )
+    p.add_argument("--joint-names", metavar="A,B,...", help="joint names (default: the trajectory's)")
+    p.set_defaults(func=_export)
+
+    p = sub.add_parser("view", help="write a self-contained 3-D view of a saved trajectory (one HTML file)")
+    p.add_argument("traj", metavar="TRAJ", help="a saved trajectory (.npz or .csv)")
+    p.add_argument("--robot", required=True, metavar="URDF", help="the arm's URDF")
+    p.add_argument("--tip", required=True, metavar="LINK", help="the hand frame of the URDF")
+    p.add_argument("--scene", metavar="SCENE", help="a MoveIt PlanningScene YAML to draw")
+    p.add_argument("--html", required=True, metavar="OUT", help="the page to write (.html)")
+    p.add_argument(
+        "--fps", type=_positive_float, default=60.0, help="frames per second of motion (default 60)"
+    )
+    p.add_argument(
+        "--visual",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="draw the URDF's visual meshes where readable (default), else the collision ones",
+    )
+    p.set_defaults(func=_view)
 
     p = sub.add_parser("demo", help="print the ARMAR and HOAP-2 arms with an FK/Jacobian example")
     p.set_defaults(func=_demo)

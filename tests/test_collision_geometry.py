@@ -209,8 +209,9 @@ def test_geometry_is_lazy_kept_and_survives_pickling_and_with_limits(tmp_path):
         arm.geometry = None
     again = pickle.loads(pickle.dumps(arm))
     assert [b.name for b in again.geometry.bodies] == [b.name for b in g.bodies]
-    # an arm without collision elements has none, and works as before
-    plain = pl.robots.hoap2()
+    # an arm without collision elements has none, and works as before (the built-in arms have
+    # capsules: their model alone has none)
+    plain = pl.robots.Arm(pl.robots.hoap2().model, "hand")
     assert plain.geometry is None
 
 
@@ -321,8 +322,9 @@ def test_with_geometry_replaces_the_geometry():
     arm = pl.robots.hoap2()
     body = Body("box", arm.n, (Shape.box(0.1, 0.1, 0.1),))
     g = ArmGeometry((body,), source="test")
+    assert arm.geometry is not None and arm.geometry.source == "hoap2 (built-in capsules)"
     other = arm.with_geometry(g)
-    assert other.geometry is g and arm.geometry is None
+    assert other.geometry is g and arm.geometry.source == "hoap2 (built-in capsules)"
     np.testing.assert_array_equal(other.fk(np.zeros(arm.n)), arm.fk(np.zeros(arm.n)))
     assert other.with_geometry(None).geometry is None
     assert other.with_geometry(dataclasses.replace(g, source="again")).geometry.source == "again"
