@@ -461,6 +461,8 @@ class SrsIK:
     def follow(self, Ts, *, q0=None, dt: float = 0.01) -> Trajectory:
         """Joint trajectory (N, 7) following hand poses Ts (N, 4, 4), exact at every sample.
 
+        Sample i is at t = i·dt [s], dt within [MIN_DT, MAX_DT] = [1e-6, 10].
+
         Sample 0 is the solution nearest to q0 (default: mid-range). Sample i is the
         solution nearest to sample i − 1; when it moves the joints by more than
         r = 5 δ + 0.01 rad (δ the least first-order joint step of the pose step, as in
@@ -468,8 +470,7 @@ class SrsIK:
         linear in position, geodesic in rotation); a sub-step of 2⁻¹² of the sample step
         that still moves by more than r is a jump, recorded in ``info["jumps"]``
         (index, joint step [rad]). ``extras["psi"]`` and ``extras["branch"]`` (N, 1) give
-        every sample's arm angle and branch; sample i is at t = i·dt, dt [s] within
-        [MIN_DT, MAX_DT] = [1e-6, 10]. Raises :class:`Unreachable` (with ``index``).
+        every sample's arm angle and branch. Raises :class:`Unreachable` (with ``index``).
         """
         from planner.ik.tracking import _exp_rotation, _log_rotation, _own_step
 
