@@ -46,7 +46,7 @@ def _moved(T: np.ndarray, x: float) -> np.ndarray:
 
 
 def _length(arm) -> float:
-    """Σ ‖joint placement translations‖ + ‖tip offset‖ [m]: no hand position is farther from the base."""
+    """Σ ‖joint placement translations‖ + ‖tip offset‖ [m]: a revolute arm's hand is never farther out."""
     return sum(float(np.linalg.norm(j.placement[:3, 3])) for j in arm.joints) + float(
         np.linalg.norm(arm.tip_placement[:3, 3])
     )
@@ -125,10 +125,10 @@ def test_solve_numeric_refuses_targets_beyond_the_bound(x, sign, closed_form):
 @settings(max_examples=20, deadline=None)
 @given(x=st.floats(min_value=10.0, max_value=_checks.MAX_MAGNITUDE))
 def test_solve_numeric_targets_within_the_bound_but_out_of_reach_are_unreachable(x):
-    assert _length(HOAP) < 1.0 < 10.0 - np.linalg.norm(HOAP.joints[0].placement[:3, 3])
+    assert all(j.revolute for j in HOAP.joints) and _length(HOAP) < 1.0  # so x ≥ 10 m is out of reach
     with pytest.raises(pl.Unreachable, match="out of reach"):
         _strict(pl.ik.solve_numeric, HOAP, np.array([x, 0.0, 0.0]), np.zeros(4))
-    assert _length(IIWA) < 2.0
+    assert all(j.revolute for j in IIWA.joints) and _length(IIWA) < 2.0
     with pytest.raises(pl.Unreachable, match="out of reach") as info:
         _strict(pl.ik.solve_numeric, IIWA, _moved(T_IIWA, x), Q_IIWA)
     assert getattr(info.value, "proved", True)
@@ -199,7 +199,7 @@ def test_srs_branch_intervals_refuses_poses_beyond_the_bound(x):
 @given(x=st.floats(min_value=2.0, max_value=_checks.MAX_MAGNITUDE))
 def test_poses_within_the_bound_but_out_of_reach_are_unreachable(kind, x):
     arm, ik, q, T0 = CLOSED[kind]
-    assert _length(arm) < 2.0
+    assert all(j.revolute for j in arm.joints) and _length(arm) < 2.0  # so x ≥ 2 m is out of reach
     T = _moved(T0, x)
     with pytest.raises(pl.Unreachable, match="out of reach") as info:
         _strict(ik.nearest, T, q)
