@@ -290,3 +290,28 @@ def test_armar_follow_refuses_bad_options(kwargs, message):
     T = ARMAR.fk(Q_ARMAR)
     with pytest.raises(pl.InvalidInput, match=message):
         _strict(ARMAR_IK.follow, np.array([T, T]), **kwargs)
+
+
+# -- NearIK (an arm near the SRS structure: roboticstoolbox's iiwa 14) ----------------------
+@pytest.fixture(scope="module")
+def near_iiwa():
+    from conftest import rtb_urdf
+
+    arm = pl.robots.from_urdf(
+        rtb_urdf("xacro/kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf"), tip="tool0"
+    )
+    return arm, pl.ik.analytic(arm)
+
+
+def test_near_solve_all_rows_are_distinct_solutions_and_its_count_is_capped(near_iiwa):
+    """Every row solves the pose by FK within the limits; no two within 1e-9 rad (checked pairwise here)."""
+    arm, ik = near_iiwa
+    T = arm.fk(Q_IIWA)
+    Q = _strict(ik.solve_all, T, per_interval=40)
+    assert len(Q) > 40
+    for q in Q:
+        assert arm.within_limits(q) and np.max(np.abs(arm.fk(q) - T)) < 1e-9
+    gaps = np.abs(Q[:, None, :] - Q[None, :, :]).max(axis=2) + np.eye(len(Q))
+    assert gaps.min() > 1e-9
+    with pytest.raises(pl.InvalidInput, match=r"per_interval: expected an integer ≥ 1 and ≤ 1000, got 1001"):
+        _strict(ik.solve_all, T, per_interval=1001)

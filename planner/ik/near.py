@@ -45,13 +45,14 @@ interval ends.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from planner._checks import as_matrix, as_pose, as_vector
+from planner._checks import as_matrix, as_pose, as_vector, check_count
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.polish import Polisher
 from planner.ik.srs.structure import joint_lines
@@ -64,6 +65,7 @@ NEAR_TOL = 1e-3  # m and rad: the largest deviation from a structure analytic() 
 POSE_TOL = 1e-12  # m and rad: every answer of NearIK reproduces its pose this closely ...
 _DEFECT_GAIN = 4.0  # ... plus this many times the pose's defect max |RᵀR − I| (per metre / radian)
 _SAME = 1e-9  # rad: polished rows this close are one answer
+_POLISHED_PER_INTERVAL = 1_000  # solve_all: ψ (θ1, q7) per interval, each row then polished
 _POLISHED_TOL = 0.5 * POSE_TOL  # ‖e‖ [m, rad] a polished seed must reach before its descent
 _SINGULAR = 1e-2  # _singularity below this: nearest also tries the local solve from q_ref
 _REF_PATIENCE = 20  # its Newton iterations without halving the error before it stops
@@ -398,11 +400,19 @@ class NearIK:
         With ``hold``, the parameter joint (θ1, q7) is held at its value.
         """
         out: list[np.ndarray] = []
+        keys: list[float] = []  # θ_1 of the kept rows, sorted, with their indices in out:
+        order: list[int] = []  # a row within _SAME of p has its θ_1 within _SAME of p's
         for q in np.atleast_2d(Q):
             if not np.all(np.isfinite(q)):
                 continue
             p, _ = self._polisher.polish(T, q, hold=self._hold if hold else None)
-            if self._passes(T, p[None])[0] and all(np.abs(p - r).max() > _SAME for r in out):
+            if not self._passes(T, p[None])[0]:
+                continue
+            lo, hi = bisect.bisect_left(keys, p[0] - _SAME), bisect.bisect_right(keys, p[0] + _SAME)
+            if all(np.abs(p - out[order[i]]).max() > _SAME for i in range(lo, hi)):
+                k = bisect.bisect_right(keys, p[0])
+                keys.insert(k, float(p[0]))
+                order.insert(k, len(out))
                 out.append(p)
         return np.array(out).reshape(-1, 7)
 
@@ -466,8 +476,10 @@ class NearIK:
         """Solutions spread over the ideal arm's intervals, each polished and checked: (m, 7).
 
         Where the ideal arm has no solution the numeric IK decides (its answer alone, or its
-        Unreachable).
+        Unreachable). ``per_interval`` is an integer 1 … 1 000 (each row is polished by Newton
+        on the arm, ~0.1 ms: ~26 000 rows and a few seconds for an iiwa pose at the cap).
         """
+        per_interval = check_count(per_interval, "per_interval", min=1, cap=_POLISHED_PER_INTERVAL)
         T = _pose(T)
         try:
             rows = self.ideal.solve_all(T, per_interval=per_interval)
