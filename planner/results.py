@@ -313,6 +313,9 @@ class GapResult:
     knots : int
     joint_weight : float
         The transcription's knots and joint regularization w [m²/rad²].
+    certificate : Certificate or None
+        For a gap among obstacles (:func:`planner.trajopt.gap_collision.collision_gap`), the
+        optimum's certificate of exact clearance over the whole motion; None without obstacles.
     """
 
     gap: float
@@ -325,6 +328,7 @@ class GapResult:
     seeded: bool
     knots: int
     joint_weight: float
+    certificate: Any = None
 
     def __float__(self) -> float:
         """Return the gap J_controller / J_optimal − 1 as a float."""

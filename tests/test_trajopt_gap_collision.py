@@ -1,0 +1,152 @@
+"""The collision-free hand-jerk optimum and the optimality gap among obstacles (issue 21.3).
+
+Truths, each independent of the optimizer's own bookkeeping:
+
+* coal's exact clearance (``CollisionModel.clearance``) at dense times of the optimum's exact
+  cubic, and the joint and velocity limits at those times;
+* the hand squared jerk written out in the test (the rule of the obstacle-free gap) for both
+  motions, and the seed's J as an upper bound of the optimum's;
+* with the obstacle out of reach, IPOPT's hand-cost optimum (:func:`optimality_gap`), another
+  solver of the same problem;
+* the KKT conditions at the optimum: the cost's gradient (checked by central differences) is a
+  combination of the equality rows' gradients and, with nonnegative multipliers, of the active
+  clearance rows' (nonnegative least squares).
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import pytest
+from conftest import load_shipped
+from scipy.optimize import nnls
+
+import planner as pl
+from planner.collision.model import CollisionModel
+from planner.collision.scene import Scene
+from planner.collision.shapes import Shape
+from planner.control import MultiReferential
+from planner.errors import InvalidInput, NotConverged
+from planner.metrics import optimality_gap, squared_jerk
+from planner.trajopt.gap_collision import HandClearanceQP, _fit, collision_gap
+
+HOAP_Q0 = np.radians([10.0, 15.0, 0.0, 30.0])  # problems/hoap2_central_reach.toml
+HOAP_TARGET = np.array([0.14, 0.03, -0.03])
+
+
+def _jerk_to_the_end(traj):
+    """Return h Σ ‖j_k‖² over x padded with 3 copies of x_0 in front, the last j counted twice."""
+    h = traj.t[1] - traj.t[0]
+    x = np.vstack([np.repeat(traj.x[:1], 3, axis=0), traj.x])
+    j = (x[3:] - 3 * x[2:-1] + 3 * x[1:-2] - x[:-3]) / h**3
+    e = np.sum(j**2, axis=1)
+    return h * (e.sum() + e[-1])
+
+
+@cache
+def _shelf():
+    """The shelf problem's cartesian rollout with collision rows, its model and its gap."""
+    problem = load_shipped("panda_shelf")
+    model = CollisionModel(problem.arm, problem.scene)
+    ctrl = next(c for c in problem.controllers if c.name == "cartesian")
+    options = {k: v for k, v in ctrl.options.items() if k != "collision"}
+    traj = MultiReferential(problem.arm, ctrl.mode, dt=problem.dt, collision=model, **options).reach(
+        problem.q0, problem.target, steps=problem.steps
+    )
+    return problem, model, traj, collision_gap(traj, problem.arm, model)
+
+
+def _hoap_far():
+    """HOAP-2 with a ball a metre from its reach, and a smooth-GO hybrid-jla rollout."""
+    arm = pl.robots.hoap2()
+    pose = np.eye(4)
+    pose[:3, 3] = [1.0, 1.0, 1.0]
+    model = CollisionModel(arm, Scene({"ball": Shape.sphere(0.05, pose=pose)}))
+    ctrl = MultiReferential(arm, "hybrid-jla", dt=0.01, alpha_rate=8.0, beta_rate=3.0, go="smooth")
+    return arm, model, ctrl.reach(HOAP_Q0, HOAP_TARGET, steps=600)
+
+
+def test_the_shelf_optimum_is_free_within_its_limits_and_solves_the_same_reach():
+    problem, model, traj, res = _shelf()
+    arm, opt = problem.arm, res.optimum
+    assert res.certificate.ok and res.certificate.min_clearance > 0
+    # coal's exact clearance at dense times of the exact cubic, not only at the samples
+    t = np.linspace(opt.t[0], opt.t[-1], 1201)
+    q, qd, _ = opt.at(t)
+    clear = np.array([model.clearance(qi) for qi in q])
+    assert clear.min() > 0
+    assert clear.min() >= res.certificate.min_clearance - res.certificate.tol
+    assert np.all(q >= arm.lower - 1e-9) and np.all(q <= arm.upper + 1e-9)
+    assert np.all(np.abs(qd) <= arm.v_max * (1 + 1e-9))
+    # the same problem: start, final hand position, duration, rest at both ends
+    np.testing.assert_allclose(opt.q[0], traj.q[0], atol=1e-12)
+    np.testing.assert_allclose(arm.position(opt.q[-1]), arm.position(traj.q[-1]), atol=1e-8)
+    assert opt.duration == pytest.approx(traj.duration)
+    np.testing.assert_allclose(opt.qd[[0, -1]], 0.0, atol=1e-9)
+    np.testing.assert_allclose(opt.qdd[[0, -1]], 0.0, atol=1e-9)
+
+
+def test_the_shelf_gap_is_the_ratio_of_the_jerks_and_the_optimum_beats_its_seed():
+    _, _, traj, res = _shelf()
+    J_traj, J_opt = _jerk_to_the_end(traj), _jerk_to_the_end(res.optimum)
+    assert res.j_controller == pytest.approx(J_traj, rel=1e-9)
+    assert res.j_optimal == pytest.approx(J_opt, rel=1e-9)
+    assert res.gap == pytest.approx(J_traj / J_opt - 1.0, rel=1e-9)
+    assert J_opt <= J_traj  # the seed is feasible: the optimum is no worse
+    assert res.optimum.result.hand_jerk == pytest.approx(J_opt, rel=0.1)
+    assert (res.start_padding, res.end_padding, res.seeded) == ("rest", "none", True)
+
+
+def test_the_shelf_optimum_meets_the_kkt_conditions_with_its_active_clearance_rows():
+    problem, model, traj, res = _shelf()
+    opt = res.optimum
+    T, K = opt.duration, res.knots
+    qp = HandClearanceQP(
+        model, K, traj.q[0], problem.arm.position(traj.q[-1]), T,
+        joint_weight=res.joint_weight, clearance=0.005, v_max=problem.arm.v_max,
+    )  # fmt: skip
+    qp.set_floor(_fit(qp, traj))
+    u = (opt.cubic.jerk[: K - 1] * T**3).ravel()  # the normalized jerks U (N, n)
+    np.testing.assert_allclose(qp.positions(u)[-1], opt.q[-1], atol=1e-9)
+    f, r, dr = qp.cost(u)
+    grad = qp.h * dr.T @ r + 2.0 * qp.w * qp.h * u  # ∇f of f = (h/2)‖r‖² + w h ‖u‖²
+    rng = np.random.default_rng(7)
+    for e in rng.standard_normal((4, u.size)):  # checked by central differences along random directions
+        e /= np.linalg.norm(e)
+        fd = (qp.cost(u + 1e-5 * e)[0] - qp.cost(u - 1e-5 * e)[0]) / 2e-5
+        assert fd == pytest.approx(grad @ e, rel=1e-4, abs=1e-6 * np.linalg.norm(grad))
+    _, J_end = qp.end_error(u)
+    equal = np.vstack([qp.A_rest, J_end])
+    _, d, Jd = qp.distances(u)
+    m, p = np.nonzero(d - qp.floor < 1e-4)
+    active = (qp.Phi[m][:, :, None] * Jd[m, p][:, None, :]).reshape(m.size, u.size)
+    assert m.size > 0  # the shelf presses on the optimum
+    # no limit row active (else it would enter the combination)
+    margin = np.minimum(qp.A_lim @ u - qp.lim_lo, qp.lim_hi - qp.A_lim @ u)
+    assert margin.min() > 1e-6
+    basis = np.hstack([equal.T, -equal.T, active.T])
+    _, residual = nnls(basis, grad, maxiter=20 * basis.shape[1])
+    assert residual <= 1e-3 * np.linalg.norm(grad)  # measured 2.3e-4 (0.35 at the seed's fit)
+
+
+def test_with_the_obstacle_out_of_reach_the_optimum_is_ipopts():
+    arm, model, traj = _hoap_far()
+    free = optimality_gap(traj, arm, knots=20)
+    res = collision_gap(traj, arm, model, knots=20)
+    assert res.certificate.ok
+    assert res.j_optimal == pytest.approx(free.j_optimal, rel=1e-4)
+    assert res.gap == pytest.approx(free.gap, rel=1e-4)
+    assert res.j_controller == pytest.approx(squared_jerk(traj, space="hand", pad_rest="start"), rel=1e-12)
+
+
+def test_an_unfinished_solve_raises_and_bad_arguments_are_refused():
+    arm, model, traj = _hoap_far()
+    with pytest.raises(NotConverged, match="after 1 iterations"):
+        collision_gap(traj, arm, model, knots=20, max_iterations=1)
+    with pytest.raises(InvalidInput, match="model of arm"):
+        collision_gap(traj, pl.robots.hoap2(), model)
+    with pytest.raises(InvalidInput, match="at least 4 samples"):
+        collision_gap(pl.Trajectory(traj.t[:3], traj.q[:3], arm=arm), arm, model)
+    with pytest.raises(InvalidInput, match="knots"):
+        collision_gap(traj, arm, model, knots=2)
