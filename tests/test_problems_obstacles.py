@@ -28,7 +28,8 @@ SHELF = "panda_shelf"
 
 @cache
 def _result():
-    return pl.problems.run(load_shipped(SHELF))
+    """The shelf problem without the optimal baseline and the gaps (test_trajopt_gap_collision has them)."""
+    return pl.problems.run(load_shipped(SHELF), baseline=False, gaps=False)
 
 
 def _model(res):
@@ -48,8 +49,7 @@ def test_the_shelf_problem_meets_its_expectations_and_lists_what_it_cannot_run()
     assert res.failures == []
     assert set(res.rows) == {"cartesian", "hybrid-jla", "cartesian-blind"}
     assert "closed-form" in res.skipped["cartesian-closed-form"]
-    assert "optimal" in res.skipped and "optimal" not in res.rows
-    assert all(row.metrics["gap"] is None for row in res.rows.values())
+    assert "optimal" not in res.rows and "optimal" not in res.skipped  # baseline=False
 
 
 def test_rows_with_collision_rows_have_them_and_the_blind_row_does_not():
@@ -97,7 +97,7 @@ def test_the_report_shows_the_obstacle_table_and_the_rows_not_run():
     assert "- not run: cartesian-closed-form: the closed-form projection" in text
     assert "| cartesian-blind | NO | CONTACT |" in text
     report = json.loads(json_text([res]))["problems"][SHELF]
-    assert set(report["not_run"]) == {"cartesian-closed-form", "optimal"}
+    assert set(report["not_run"]) == {"cartesian-closed-form"}
     assert report["rows"]["cartesian"]["success"] is True
 
 

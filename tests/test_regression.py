@@ -20,10 +20,18 @@ NAMES = pl.problems.shipped()
 _RESULTS: dict = {}
 
 
-def result(name):
-    if name not in _RESULTS:
-        _RESULTS[name] = pl.problems.run(load_shipped(name))
-    return _RESULTS[name]
+def result(name, *, full=False):
+    """The problem's run; one with a [scene] without its optimum and gaps unless ``full``.
+
+    Among obstacles the collision-free optimum and each row's gap are an SQP solve each (seconds):
+    the default suite checks the rollouts, :func:`test_obstacle_problem_with_its_optimum_and_gaps`
+    (slow) the rest.
+    """
+    if (name, full) not in _RESULTS:
+        problem = load_shipped(name)
+        fast = problem.scene is not None and not full
+        _RESULTS[name, full] = pl.problems.run(problem, baseline=not fast, gaps=not fast)
+    return _RESULTS[name, full]
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -40,6 +48,27 @@ def test_shipped_problem_meets_its_expectations(name):
         # optimum's cubic is bounded between its knots too)
         np.testing.assert_allclose(row.traj.x, p.arm.fk_batch(row.traj.q)[:, :3, 3], atol=1e-9)
         assert row.metrics["limit_margin"] >= -1e-6, f"{name}/{row.name} leaves the joint limits"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", NAMES)
+def test_obstacle_problem_with_its_optimum_and_gaps(name):
+    """Among obstacles: the expectations hold with the optimum and the gaps, every free row has a gap.
+
+    A row without one (in contact, or its optimum not found) is listed with the reason.
+    """
+    if load_shipped(name).scene is None:
+        pytest.skip("no [scene]: test_shipped_problem_meets_its_expectations runs it in full")
+    res = result(name, full=True)
+    assert res.failures == [], "\n".join(res.failures)
+    assert "optimal" in res.rows or "optimal" in res.skipped
+    for row in res.rows.values():
+        gap = row.metrics["gap"]
+        assert (gap is not None and gap > -1e-3) or f"gap of {row.name}" in res.skipped, row.name
+        if row.name == "optimal":
+            # seeded with itself it moves little: the clearance floor min(c, d(seed) − 0.5 mm)
+            # relaxes by 0.5 mm where the seed is nearer than c (measured 0.0, 0.007, 0.017)
+            assert abs(gap) < 0.05
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -29,6 +29,7 @@ from planner.collision.shapes import Shape
 from planner.control import MultiReferential
 from planner.errors import InvalidInput, NotConverged
 from planner.metrics import optimality_gap, squared_jerk
+from planner.report import markdown
 from planner.trajopt.gap_collision import HandClearanceQP, _fit, collision_gap
 
 HOAP_Q0 = np.radians([10.0, 15.0, 0.0, 30.0])  # problems/hoap2_central_reach.toml
@@ -46,15 +47,16 @@ def _jerk_to_the_end(traj):
 
 @cache
 def _shelf():
-    """The shelf problem's cartesian rollout with collision rows, its model and its gap."""
+    """The shelf problem run with its cartesian rows: the rollout with collision rows, the blind one.
+
+    With the baseline (``optimal``: the collision-free optimum seeded with the cartesian rollout,
+    the reference) and the gaps. Returns (result, model, rollout, optimum, certificate).
+    """
     problem = load_shipped("panda_shelf")
+    res = pl.problems.run(problem, controllers=["cartesian", "cartesian-blind"])
     model = CollisionModel(problem.arm, problem.scene)
-    ctrl = next(c for c in problem.controllers if c.name == "cartesian")
-    options = {k: v for k, v in ctrl.options.items() if k != "collision"}
-    traj = MultiReferential(problem.arm, ctrl.mode, dt=problem.dt, collision=model, **options).reach(
-        problem.q0, problem.target, steps=problem.steps
-    )
-    return problem, model, traj, collision_gap(traj, problem.arm, model)
+    opt = res.rows["optimal"].traj
+    return res, model, res.rows["cartesian"].traj, opt, model.certify(opt, tol=1e-4)
 
 
 def _hoap_far():
@@ -68,15 +70,16 @@ def _hoap_far():
 
 
 def test_the_shelf_optimum_is_free_within_its_limits_and_solves_the_same_reach():
-    problem, model, traj, res = _shelf()
-    arm, opt = problem.arm, res.optimum
-    assert res.certificate.ok and res.certificate.min_clearance > 0
+    res, model, traj, opt, cert = _shelf()
+    arm = res.problem.arm
+    assert opt.result.status == "converged" and opt.result.solver == "sqp-daqp"
+    assert cert.ok and cert.min_clearance > 0
     # coal's exact clearance at dense times of the exact cubic, not only at the samples
     t = np.linspace(opt.t[0], opt.t[-1], 1201)
     q, qd, _ = opt.at(t)
     clear = np.array([model.clearance(qi) for qi in q])
     assert clear.min() > 0
-    assert clear.min() >= res.certificate.min_clearance - res.certificate.tol
+    assert clear.min() >= cert.min_clearance - cert.tol
     assert np.all(q >= arm.lower - 1e-9) and np.all(q <= arm.upper + 1e-9)
     assert np.all(np.abs(qd) <= arm.v_max * (1 + 1e-9))
     # the same problem: start, final hand position, duration, rest at both ends
@@ -87,24 +90,30 @@ def test_the_shelf_optimum_is_free_within_its_limits_and_solves_the_same_reach()
     np.testing.assert_allclose(opt.qdd[[0, -1]], 0.0, atol=1e-9)
 
 
-def test_the_shelf_gap_is_the_ratio_of_the_jerks_and_the_optimum_beats_its_seed():
-    _, _, traj, res = _shelf()
-    J_traj, J_opt = _jerk_to_the_end(traj), _jerk_to_the_end(res.optimum)
-    assert res.j_controller == pytest.approx(J_traj, rel=1e-9)
-    assert res.j_optimal == pytest.approx(J_opt, rel=1e-9)
-    assert res.gap == pytest.approx(J_traj / J_opt - 1.0, rel=1e-9)
+def test_the_runner_gives_the_shelf_gap_as_the_ratio_of_the_jerks_and_the_optimum_beats_its_seed():
+    res, _, traj, opt, _ = _shelf()
+    J_traj, J_opt = _jerk_to_the_end(traj), _jerk_to_the_end(opt)
+    cart, best = res.rows["cartesian"].metrics, res.rows["optimal"].metrics
+    assert res.failures == []
+    assert cart["jerk"] == pytest.approx(J_traj, rel=1e-9)
+    assert best["jerk"] == pytest.approx(J_opt, rel=1e-9)
+    assert cart["gap"] == pytest.approx(J_traj / J_opt - 1.0, rel=1e-9)
     assert J_opt <= J_traj  # the seed is feasible: the optimum is no worse
-    assert res.optimum.result.hand_jerk == pytest.approx(J_opt, rel=0.1)
-    assert (res.start_padding, res.end_padding, res.seeded) == ("rest", "none", True)
+    assert opt.result.hand_jerk == pytest.approx(J_opt, rel=0.1)
+    # the optimum seeded with itself does not move: its own gap is 0
+    assert abs(best["gap"]) < 1e-4
+    # the row in contact cannot seed the optimum: no gap, and the report says why
+    assert res.rows["cartesian-blind"].metrics["gap"] is None
+    assert "in contact" in res.skipped["gap of cartesian-blind"]
+    assert "gap of cartesian-blind: the row is in contact" in markdown([res], legend=False)
 
 
 def test_the_shelf_optimum_meets_the_kkt_conditions_with_its_active_clearance_rows():
-    problem, model, traj, res = _shelf()
-    opt = res.optimum
-    T, K = opt.duration, res.knots
+    res, model, traj, opt, _ = _shelf()
+    arm, T, K = res.problem.arm, opt.duration, opt.result.knots
     qp = HandClearanceQP(
-        model, K, traj.q[0], problem.arm.position(traj.q[-1]), T,
-        joint_weight=res.joint_weight, clearance=0.005, v_max=problem.arm.v_max,
+        model, K, traj.q[0], arm.position(traj.q[-1]), T,
+        joint_weight=opt.result.joint_weight, clearance=0.005, v_max=arm.v_max,
     )  # fmt: skip
     qp.set_floor(_fit(qp, traj))
     u = (opt.cubic.jerk[: K - 1] * T**3).ravel()  # the normalized jerks U (N, n)

@@ -56,9 +56,16 @@ A problem with a ``[scene]`` (obstacles) is run among them, with one
   then it runs blind to the obstacles, for comparison); rows that cannot hold obstacles (the
   closed-form projection, ``humanlike``) are not run, and are listed in
   :attr:`ProblemResult.skipped` with the reason;
-* the baselines (``optimal``, ``optimal-retimed``, ``retimed``) and the ``gap`` are not
-  computed: the toolkit has no collision-free optimum of a reach with the hand cost yet (the
-  optimum without obstacles would go through them); they are listed in ``skipped``;
+* ``optimal`` is the collision-free hand-jerk optimum of the reference rollout's reach
+  (:func:`planner.trajopt.gap_collision.collision_optimum`: the same start, duration and final
+  hand position, seeded with that rollout, which must be a row with collision rows and no
+  contact; its proxy clearance held at samples and its exact clearance certified over the whole
+  motion), and ``optimal-retimed`` its path retimed (the same configurations, so as free);
+* every row's ``gap`` is against the collision-free optimum of its own reach, seeded with the
+  row (:func:`planner.trajopt.gap_collision.collision_gap`); a row in contact cannot seed it and
+  has no gap, and an optimum the solver does not converge to or cannot certify is not used:
+  both are listed in ``skipped`` (``"gap of <row>"``, ``"optimal"``) with the reason, as is a
+  follow problem's ``retimed``;
 * every row gets ``min_clearance`` [m], the smallest exact clearance
   (:meth:`~planner.collision.model.CollisionModel.clearance`) at its samples, ``contact``
   (the exact model finds a contact at a sample or at one of 9 points inside a straight
@@ -75,7 +82,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner import metrics
-from planner.errors import InvalidInput
+from planner.errors import InvalidInput, NotConverged
 from planner.problems.files import BASELINES, Problem
 from planner.trajectory import Trajectory
 
@@ -113,7 +120,7 @@ class ProblemResult:
     skipped: dict = field(default_factory=dict)
 
 
-_NO_FREE_OPTIMUM = "no collision-free optimum among obstacles yet (the one without them passes through)"
+_NO_FREE_RETIMING = "no collision-free retiming of a follow path among obstacles yet"
 
 
 def _obstacle_note(ctrl) -> str | None:
@@ -128,8 +135,8 @@ def _obstacle_note(ctrl) -> str | None:
 def work_units(problem: Problem, controllers=None, *, baseline: bool = True, gaps: bool = True) -> int:
     """How many solver runs :func:`run` makes with these options (for a progress bar)."""
     selected = _selected(problem, controllers)
-    if problem.scene is not None:  # the rollouts only (see run)
-        return len([c for c in selected if _obstacle_note(c) is None])
+    if problem.scene is not None:  # the rows that can run among obstacles (see run)
+        selected = [c for c in selected if _obstacle_note(c) is None]
     n = len(selected)
     retimed = baseline and problem.v_max is not None
     if problem.follow_poses is not None:
@@ -334,11 +341,9 @@ def run(
         model = CollisionModel(problem.arm, problem.scene)
         skipped = {c.name: _obstacle_note(c) for c in selected if _obstacle_note(c) is not None}
         selected = [c for c in selected if c.name not in skipped]
-        if baseline and not follow:
-            skipped.update({name: _NO_FREE_OPTIMUM for name in BASELINES[: 1 + (problem.v_max is not None)]})
-        elif baseline and problem.v_max is not None:
-            skipped["retimed"] = _NO_FREE_OPTIMUM
-        baseline = gaps = False
+        if follow and baseline and problem.v_max is not None:
+            skipped["retimed"] = _NO_FREE_RETIMING
+            baseline = False
     for ctrl in sorted(selected, key=lambda c: c.kind == "humanlike"):
         step(ctrl.name)
         if ctrl.kind == "vite":
@@ -358,7 +363,9 @@ def run(
         traj.info.setdefault("controller", ctrl.name)
         rows[ctrl.name] = Row(ctrl.name, ctrl.kind, traj)
     rows = {c.name: rows[c.name] for c in selected}
-    if baseline and not follow:
+    if baseline and not follow and model is not None:
+        _free_baselines(problem, rows, model, skipped, step)
+    elif baseline and not follow:
         ref = _reference(problem, rows) if rows else None
         duration = problem.optimizer["duration"] or (ref.traj.duration if ref is not None else None)
         if duration is None:
@@ -377,14 +384,71 @@ def run(
         first = next(iter(rows.values()))
         rows["retimed"] = Row("retimed", "retimed", _retimed(problem, first.traj))
     for row in rows.values():
-        row.metrics = _metrics(row.traj, problem, gap=gaps and not follow, progress=step)
+        row.metrics = _metrics(row.traj, problem, gap=gaps and not follow and model is None, progress=step)
         if model is not None:
             row.metrics.update(_collision_metrics(row.traj, model))
             row.metrics["success"] = bool(row.metrics["converged"] and not row.metrics["contact"])
+            if gaps and not follow:
+                row.metrics["gap"] = _free_gap(problem, row, model, skipped, step)
     _compare_with_baselines(rows, follow)
     result = ProblemResult(problem, rows, skipped=skipped)
     result.failures = check(result)
     return result
+
+
+def _free_baselines(problem: Problem, rows: dict, model, skipped: dict, step) -> None:
+    """Add ``optimal`` (the collision-free optimum of the reference rollout) and ``optimal-retimed``.
+
+    The reference: ``optimizer.reference``, else hybrid-jla, else the first row, among the rows
+    with collision rows and without contact that converged (all of those when none did). Or list
+    them in ``skipped`` with the reason: no such row, ``optimizer.duration`` set (the optimum
+    lasts as long as its seed), or the optimum not found or not certified
+    (:class:`~planner.errors.NotConverged`).
+    """
+    from planner.trajopt.gap_collision import collision_optimum
+
+    names = BASELINES[: 1 + (problem.v_max is not None)]
+    free = {
+        n: r
+        for n, r in rows.items()
+        if "collision" in r.traj.info and not _collision_metrics(r.traj, model)["contact"]
+    }
+    reached = {n: r for n, r in free.items() if _converged(r.traj, problem)}
+    ref = _reference(problem, reached or free) if free else None
+    if problem.optimizer["duration"] is not None:
+        why = "optimizer.duration is set: among obstacles the optimum lasts as long as its seed rollout"
+    elif ref is None:
+        why = "no row with collision rows and without contact to seed the collision-free optimum"
+    else:
+        step("optimal")
+        try:
+            opt, _ = collision_optimum(model, ref.traj, knots=problem.optimizer["knots"], **_weight(problem))
+        except NotConverged as exc:
+            why = f"the collision-free optimum was not found: {exc}"
+        else:
+            rows["optimal"] = Row("optimal", "optimal", opt)
+            if problem.v_max is not None:
+                step("optimal-retimed")
+                rows["optimal-retimed"] = Row("optimal-retimed", "retimed", _retimed(problem, opt))
+            return
+    skipped.update(dict.fromkeys(names, why))
+
+
+def _free_gap(problem: Problem, row: Row, model, skipped: dict, step) -> float | None:
+    """Return the row's gap against the collision-free optimum of its own reach, or None (see skipped)."""
+    from planner.trajopt.gap_collision import collision_gap
+
+    if row.metrics["contact"]:
+        skipped[f"gap of {row.name}"] = "the row is in contact: it cannot seed the collision-free optimum"
+        return None
+    step("gap")
+    try:
+        return collision_gap(
+            row.traj, problem.arm, model, knots=problem.optimizer["knots"], **_weight(problem)
+        ).gap
+    except NotConverged as exc:
+        skipped[f"gap of {row.name}"] = f"the collision-free optimum was not found: {exc}"
+        return None
 
 
 def _compare_with_baselines(rows: dict, follow: bool) -> None:
