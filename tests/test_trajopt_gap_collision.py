@@ -159,3 +159,46 @@ def test_an_unfinished_solve_raises_and_bad_arguments_are_refused():
         collision_gap(pl.Trajectory(traj.t[:3], traj.q[:3], arm=arm), arm, model)
     with pytest.raises(InvalidInput, match="knots"):
         collision_gap(traj, arm, model, knots=2)
+
+
+def _hoap_ball(offset: float):
+    """HOAP-2's central reach, a 12 mm ball ``offset`` [m] beside the straight hand path's midpoint."""
+    arm = pl.robots.hoap2()
+    x0 = arm.position(HOAP_Q0)
+    side = np.cross(HOAP_TARGET - x0, [0.0, 0.0, 1.0])
+    pose = np.eye(4)
+    pose[:3, 3] = 0.5 * (x0 + HOAP_TARGET) + offset * side / np.linalg.norm(side)
+    return arm, CollisionModel(arm, Scene({"ball": Shape.sphere(0.012, pose=pose)}))
+
+
+@pytest.mark.slow
+def test_the_gap_among_obstacles_converges_in_dt_where_the_controller_is_smooth():
+    """Gaps at dt = 0.01, 0.005, 0.0025 s, smooth GO, rates a = 8, b = 3 /s (test_gap_convergence).
+
+    With the ball 15 cm away the rows in the QP (the self pairs') hold no step: the gap converges
+    and is the obstacle-free gap at every dt (measured 27.5, 27.6, 27.9). With the ball 3 cm from
+    the path the rows engage and the optimum's J converges (measured 0.907, 0.889, 0.887 m²/s⁵),
+    while the controller's own J grows about as 1/dt (gap 281, 489, 1334): an engaging inequality
+    row puts a kink in the velocity, a step in the acceleration (as the step GO signal does).
+    """
+    gaps, optima = {}, {}
+    for offset in (0.15, 0.03):
+        arm, model = _hoap_ball(offset)
+        gaps[offset], optima[offset] = [], []
+        for dt in (0.01, 0.005, 0.0025):
+            ctrl = MultiReferential(
+                arm, "hybrid-jla", dt=dt, alpha_rate=8.0, beta_rate=3.0, go="smooth",
+                projection="qp", collision=model,
+            )  # fmt: skip
+            traj = ctrl.reach(HOAP_Q0, HOAP_TARGET, steps=int(round(6.0 / dt)))
+            assert traj.info["converged"]
+            res = collision_gap(traj, arm, model, knots=20)
+            assert res.certificate.ok and res.j_optimal <= res.j_controller
+            assert traj.info["collision"]["active_steps"] > 0  # rows in the QP (self pairs, the ball)
+            if offset == 0.15:
+                assert res.gap == pytest.approx(optimality_gap(traj, arm, knots=20).gap, rel=1e-4)
+            gaps[offset].append(res.gap)
+            optima[offset].append(res.j_optimal)
+    far, near = np.array(gaps[0.15]), np.array(optima[0.03])
+    assert abs(far[-1] / far[0] - 1) < 0.15 and abs(far[-1] / far[1] - 1) < 0.05
+    assert abs(near[-1] / near[0] - 1) < 0.05 and abs(near[-1] / near[1] - 1) < 0.02
