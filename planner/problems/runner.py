@@ -334,7 +334,7 @@ def run(
     selected = _selected(problem, controllers)
     rows: dict[str, Row] = {}
     follow = problem.follow_poses is not None
-    model, skipped = None, {}
+    model, skipped, solved = None, {}, {}
     if problem.scene is not None:
         from planner.collision.model import CollisionModel
 
@@ -364,7 +364,7 @@ def run(
         rows[ctrl.name] = Row(ctrl.name, ctrl.kind, traj)
     rows = {c.name: rows[c.name] for c in selected}
     if baseline and not follow and model is not None:
-        _free_baselines(problem, rows, model, skipped, step)
+        solved = _free_baselines(problem, rows, model, skipped, step)
     elif baseline and not follow:
         ref = _reference(problem, rows) if rows else None
         duration = problem.optimizer["duration"] or (ref.traj.duration if ref is not None else None)
@@ -389,23 +389,24 @@ def run(
             row.metrics.update(_collision_metrics(row.traj, model))
             row.metrics["success"] = bool(row.metrics["converged"] and not row.metrics["contact"])
             if gaps and not follow:
-                row.metrics["gap"] = _free_gap(problem, row, model, skipped, step)
+                row.metrics["gap"] = _free_gap(problem, row, model, skipped, step, solved.get(row.name))
     _compare_with_baselines(rows, follow)
     result = ProblemResult(problem, rows, skipped=skipped)
     result.failures = check(result)
     return result
 
 
-def _free_baselines(problem: Problem, rows: dict, model, skipped: dict, step) -> None:
+def _free_baselines(problem: Problem, rows: dict, model, skipped: dict, step) -> dict:
     """Add ``optimal`` (the collision-free optimum of the reference rollout) and ``optimal-retimed``.
 
     The reference: ``optimizer.reference``, else hybrid-jla, else the first row, among the rows
     with collision rows and without contact that converged (all of those when none did). Or list
     them in ``skipped`` with the reason: no such row, ``optimizer.duration`` set (the optimum
     lasts as long as its seed), or the optimum not found or not certified
-    (:class:`~planner.errors.NotConverged`).
+    (:class:`~planner.errors.NotConverged`). Returns {reference row: its GapResult}, whose
+    optimum is the ``optimal`` row (so that its gap is not solved twice), or {}.
     """
-    from planner.trajopt.gap_collision import collision_optimum
+    from planner.trajopt.gap_collision import collision_gap
 
     names = BASELINES[: 1 + (problem.v_max is not None)]
     free = {
@@ -422,25 +423,33 @@ def _free_baselines(problem: Problem, rows: dict, model, skipped: dict, step) ->
     else:
         step("optimal")
         try:
-            opt, _ = collision_optimum(model, ref.traj, knots=problem.optimizer["knots"], **_weight(problem))
+            res = collision_gap(
+                ref.traj, problem.arm, model, knots=problem.optimizer["knots"], **_weight(problem)
+            )
         except NotConverged as exc:
             why = f"the collision-free optimum was not found: {exc}"
         else:
-            rows["optimal"] = Row("optimal", "optimal", opt)
+            rows["optimal"] = Row("optimal", "optimal", res.optimum)
             if problem.v_max is not None:
                 step("optimal-retimed")
-                rows["optimal-retimed"] = Row("optimal-retimed", "retimed", _retimed(problem, opt))
-            return
+                rows["optimal-retimed"] = Row("optimal-retimed", "retimed", _retimed(problem, res.optimum))
+            return {ref.name: res}
     skipped.update(dict.fromkeys(names, why))
+    return {}
 
 
-def _free_gap(problem: Problem, row: Row, model, skipped: dict, step) -> float | None:
-    """Return the row's gap against the collision-free optimum of its own reach, or None (see skipped)."""
+def _free_gap(problem: Problem, row: Row, model, skipped: dict, step, known=None) -> float | None:
+    """Return the row's gap against the collision-free optimum of its own reach, or None (see skipped).
+
+    ``known``: the row's GapResult when already solved (the reference row, by _free_baselines).
+    """
     from planner.trajopt.gap_collision import collision_gap
 
     if row.metrics["contact"]:
         skipped[f"gap of {row.name}"] = "the row is in contact: it cannot seed the collision-free optimum"
         return None
+    if known is not None:
+        return known.gap
     step("gap")
     try:
         return collision_gap(
