@@ -30,7 +30,7 @@ doubles when the model held and shrinks when it did not. Each trial step is corr
 the end (two Gauss–Newton steps of p(q(1)) = x_T in the null space of the rest rows): without it
 the end error of second order in the step would hold the merit back (the Maratos effect) and
 the SQP would crawl. It stops when the model's decrease is
-below ``tol`` of the cost and the end is met to 1e-9 m. The result is certified on the exact
+below 10⁻⁶ of the cost and the end is met to 1e-9 m. The result is certified on the exact
 model (:meth:`~planner.collision.model.CollisionModel.certify`); where the certificate fails,
 rows are added about that time with their clearance raised, and the solve continues (at most
 ``cuts`` times). A motion that is not certified, or not converged, is never returned.
