@@ -5,6 +5,8 @@
     planner compare [PROBLEM ...] [--out DIR] [--json] [--check]
     planner sweep PROBLEM [--samples N] [--seed S] [--param KEY=V1,V2,...]
                   [--workers K | --scheduler ADDRESS] [--out DIR] [--plots] [--check]
+    planner mbm DIR --robot URDF --srdf SRDF [--spheres URDF] [--out DIR] [--workers N]
+                [--time-limit S] [--tip LINK] [--seed S] [--margin M] [--a-max A] [--j-max J]
     planner demo
     planner --version
 
@@ -325,6 +327,55 @@ def _sweep(args, term) -> tuple[int, str]:
     return 0, text
 
 
+def _mbm(args, term) -> tuple[int, str]:
+    """Plan a MotionBenchMaker folder (:func:`planner.planning.mbm.run`); print its summary."""
+    from planner.planning import mbm
+
+    bar = _SweepBar(term, enabled=args.progress)
+    try:
+        result = mbm.run(
+            args.dir,
+            robot=args.robot,
+            srdf=args.srdf,
+            spheres=args.spheres,
+            out=args.out,
+            tip=args.tip,
+            workers=args.workers,
+            time_limit=args.time_limit,
+            seed=args.seed,
+            margin=args.margin,
+            a_max=args.a_max,
+            j_max=args.j_max,
+            progress=bar,
+        )
+    finally:
+        bar.close()
+    from planner.planning.summary import markdown
+
+    return 0, f"{markdown(result.summary)}\nwrote {len(result.files)} files to {args.out}"
+
+
+def _rates_option(text: str) -> list[float] | float:
+    """Return an argparse value: one number (every joint) or a comma-separated list (one per joint)."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a number or comma-separated numbers, got {text!r}"
+        ) from None
+    return values[0] if len(values) == 1 else values
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value <= 1e4:
+        raise argparse.ArgumentTypeError(f"expected seconds in (0, 10000], got {text!r}")
+    return value
+
+
 def _demo(args, term) -> tuple[int, str]:
     import planner as pl
 
@@ -478,6 +529,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plots", action="store_true", help="write workspace maps and distributions")
     p.add_argument("--check", action="store_true", help="exit 1 when a [sweep.expect] quantile is not met")
     p.set_defaults(func=_sweep)
+
+    p = sub.add_parser(
+        "mbm",
+        parents=[progress],
+        help="plan a MotionBenchMaker folder: ROS 2 JointTrajectory JSON per request, and a summary",
+    )
+    p.add_argument("dir", help="folder of <scenario>/sceneNNNN.yaml + requestNNNN.yaml")
+    p.add_argument("--robot", required=True, metavar="URDF", help="the arm's URDF")
+    p.add_argument("--srdf", required=True, metavar="SRDF", help="the arm's SRDF (pairs never checked)")
+    p.add_argument("--spheres", metavar="URDF", help="a spherized URDF (default: a fitted proxy)")
+    p.add_argument("--tip", metavar="LINK", help="hand frame (default: the link after the last moving joint)")
+    p.add_argument("--out", default="planner-mbm", help="output folder (default: planner-mbm)")
+    p.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1: one core)")
+    p.add_argument(
+        "--time-limit", type=_seconds, default=60.0, metavar="S", help="seconds per problem (default 60)"
+    )
+    p.add_argument("--seed", type=_nonnegative_int, default=0, help="the planner's seed (default 0)")
+    p.add_argument("--margin", type=float, default=0.0, metavar="M", help="clearance [m] (default 0)")
+    p.add_argument(
+        "--a-max",
+        type=_rates_option,
+        metavar="A",
+        help="acceleration limit(s) [rad/s²], e.g. 15 or 15,7.5,...",
+    )
+    p.add_argument("--j-max", type=_rates_option, metavar="J", help="jerk limit(s) [rad/s³]")
+    p.set_defaults(func=_mbm)
 
     p = sub.add_parser("demo", help="print the ARMAR and HOAP-2 arms with an FK/Jacobian example")
     p.set_defaults(func=_demo)
