@@ -432,3 +432,29 @@ def test_planner_on_mbm_problems_passes_the_verifier(tmp_path, scenario):
     verdict = verify.verify_file(tmp_path / "out" / scenario / "0001.json", src, exact, a_max=PANDA_A_MAX)
     assert verdict.ok, verdict.failure
     assert verdict.min_distance >= record["min_clearance_m"] - 1e-9  # the certificate's bound holds
+
+
+@pytest.mark.slow
+def test_planner_on_the_140_mbm_problems(tmp_path):
+    """Issue 20: ≥ 98 % verified, planning median ≤ 1 s and p95 ≤ 10 s on one core, 0 limit violations.
+
+    One worker (one core). The times are each problem's processor time (``planning_cpu_s``:
+    one core's work, whatever else the machine runs); the wall times are in the summary.
+    """
+    pytest.importorskip("planner.planning.pipeline")
+    res = mbm.run(PROBLEMS, robot=URDF, srdf=SRDF, spheres=SPHERES, out=tmp_path / "out", a_max=PANDA_A_MAX)
+    assert len(res.records) == 140
+    verified, violations = 0, 0
+    for r in res.records:
+        if r["status"] != "solved":
+            continue
+        scene = PROBLEMS / r["scenario"] / f"scene{r['name']}.yaml"
+        exact = verify.ExactModel(str(URDF), str(SRDF), str(scene))
+        path = tmp_path / "out" / r["scenario"] / f"{r['name']}.json"
+        verdict = verify.verify_file(path, PROBLEMS, exact, a_max=PANDA_A_MAX)
+        verified += verdict.ok
+        violations += verdict.limit_violations
+    cpu = np.array([r["planning_cpu_s"] for r in res.records if r["planning_cpu_s"] is not None])
+    assert verified >= 0.98 * 140, res.summary["failures"]
+    assert violations == 0
+    assert np.median(cpu) <= 1.0 and np.quantile(cpu, 0.95) <= 10.0

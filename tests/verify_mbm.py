@@ -113,9 +113,12 @@ def read_request(path: str) -> tuple[dict[str, float], dict[str, float]]:
 
 
 class ExactModel:
-    """The arm's collision meshes (Pinocchio + coal from the URDF) against a scene's primitives."""
+    """The arm's collision meshes (Pinocchio + coal from the URDF) against a scene's primitives.
 
-    def __init__(self, urdf: str, srdf: str, scene: str | None = None):
+    ``package://`` mesh paths are resolved in the URDF's folder and in ``package_dirs``.
+    """
+
+    def __init__(self, urdf: str, srdf: str, scene: str | None = None, *, package_dirs=()):
         import coal
         import pinocchio as pin
 
@@ -125,7 +128,7 @@ class ExactModel:
             self.model,
             urdf,
             pin.GeometryType.COLLISION,
-            package_dirs=[os.path.dirname(os.path.abspath(urdf))],
+            package_dirs=[os.path.dirname(os.path.abspath(urdf)), *package_dirs],
         )
         robot = list(range(len(self.geom.geometryObjects)))
         self.geom.addAllCollisionPairs()

@@ -609,6 +609,7 @@ def _record(problem: MbmProblem, status: str, reason: str | None, **values) -> d
     out = {
         "status": status,
         "planning_time_s": None,
+        "planning_cpu_s": None,
         "min_clearance_m": None,
         "reason": reason,
         "scenario": problem.scenario,
@@ -632,7 +633,8 @@ def _solve(task: _Task) -> tuple[dict, dict | None]:
     options, and checks that its motion starts at the start and ends at the goal at rest. It
     never raises for a failed problem: the record says why (``status``, ``reason``). The
     planning time is the wall time of the planner's call (the collision model's construction
-    included; the arm's loading and the scene file's reading not). Library output is
+    included; the arm's loading and the scene file's reading not), ``planning_cpu_s`` the
+    processor time of this process over the same call (one core's work, whatever the load). Library output is
     silenced and warnings ignored.
     """
     from planner._silence import silenced
@@ -645,7 +647,7 @@ def _solve(task: _Task) -> tuple[dict, dict | None]:
         return _record(problem, "invalid", f"the scene file scene{problem.name}.yaml is missing"), None
     with silenced(), warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        elapsed = None
+        elapsed = cpu = None
         try:
             from planner.collision import Scene
 
@@ -653,11 +655,12 @@ def _solve(task: _Task) -> tuple[dict, dict | None]:
             scene = Scene.from_moveit(problem.scene)
             plan = task.plan or _default_plan()
             undo = _alarm(task.time_limit)
-            clock = time.perf_counter()
+            clock, cpu = time.perf_counter(), time.process_time()
             try:
                 traj = plan(arm, scene, start, goal, time_limit=task.time_limit, **task.options)
             finally:
                 elapsed = time.perf_counter() - clock
+                cpu = time.process_time() - cpu
                 undo()
             _checked_ends(traj, start, goal)
             message = joint_trajectory(traj, arm.joint_names)
@@ -667,6 +670,7 @@ def _solve(task: _Task) -> tuple[dict, dict | None]:
                 "solved",
                 None,
                 planning_time_s=elapsed,
+                planning_cpu_s=cpu,
                 min_clearance_m=_clearance(traj),
                 plan_status=info.get("status"),
                 **trajectory_metrics(traj),
@@ -678,12 +682,13 @@ def _solve(task: _Task) -> tuple[dict, dict | None]:
                 "time_limit",
                 f"stopped after the time limit of {fmt(task.time_limit)} s",
                 planning_time_s=elapsed,
+                planning_cpu_s=cpu,
             ), None
         except Exception as exc:  # a failed problem is a record, never a failed run
             reason = _one_line(exc)
             if not isinstance(exc, PlannerError):
                 reason = f"internal {type(exc).__name__}: {reason}"
-            return _record(problem, _status(exc), reason, planning_time_s=elapsed), None
+            return _record(problem, _status(exc), reason, planning_time_s=elapsed, planning_cpu_s=cpu), None
 
 
 # -- many problems ------------------------------------------------------------------------

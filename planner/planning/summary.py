@@ -46,6 +46,7 @@ PROBLEM_COLUMNS = (
     "name",
     "status",
     "planning_time_s",
+    "planning_cpu_s",
     "motion_time_s",
     "squared_jerk",
     "path_length_rad",
