@@ -146,7 +146,7 @@ def test_help_names_every_command_without_markup(capsys):
     assert "``" not in text and ":class:" not in text and ":mod:" not in text
     parser = cli.build_parser()
     commands = next(a for a in parser._actions if a.dest == "command").choices
-    assert set(commands) == {"list", "run", "compare", "sweep", "demo"}
+    assert set(commands) == {"list", "run", "compare", "sweep", "mbm", "demo"}
     listed = set(re.findall(r"^ {4}(\w+) ", text, flags=re.M))
     assert listed == set(commands), text
     for name in commands:  # each command's own help too

@@ -13,7 +13,7 @@ What a trajectory must meet (the first failure is reported):
   ``velocities``, ``accelerations`` of n entries, ``time_from_start`` {sec, nanosec}
   strictly increasing from 0, at most 10 ms apart;
 - it starts at the request's start state and ends at its goal (1e-6 rad), at rest (1e-6
-  rad/s, and zero acceleration to 1e-6 rad/s²);
+  rad/s; the accelerations at the ends are not checked: a TOPP-RA timing brakes to a stop);
 - **the motion a controller executes**: a ``joint_trajectory_controller`` given positions,
   velocities and accelerations interpolates each interval by the quintic Hermite polynomial
   matching them at both ends. That motion is resampled at most ``dt`` = 1 ms apart (every
@@ -253,7 +253,11 @@ def squared_jerk(t, Q, V, A) -> float:
 
 @dataclasses.dataclass
 class Verdict:
-    """The verifier's answer: ``ok``, or the first ``failure``; measures of the motion."""
+    """The verifier's answer: ``ok``, or the first ``failure``; measures of the motion.
+
+    ``limit_violations`` counts the samples outside a limit; ``contact`` whether any sample is in
+    contact (both are looked for in full; ``failure`` is the earliest).
+    """
 
     ok: bool
     failure: str | None = None
@@ -265,6 +269,7 @@ class Verdict:
     squared_jerk: float | None = None
     path_length: float | None = None
     limit_violations: int = 0
+    contact: bool = False
 
 
 def points_of(message: dict) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -304,8 +309,6 @@ def verify_message(
         "goal position": np.max(np.abs(Q[-1] - qg)),
         "start velocity": np.max(np.abs(V[0])),
         "end velocity": np.max(np.abs(V[-1])),
-        "start acceleration": np.max(np.abs(A[0])),
-        "end acceleration": np.max(np.abs(A[-1])),
     }
     for what, err in ends.items():
         if not err <= END_TOL:
@@ -336,6 +339,7 @@ def verify_message(
             failures.append(
                 (ts[k], f"contact at t = {ts[k]:.4f} s: {exact.first_contact(configurations[k])}")
             )
+            verdict.contact = True
             break
     verdict.min_distance = min(exact.distance(q) for q in exact.full(Q, columns))
     if failures:
