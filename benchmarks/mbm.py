@@ -15,8 +15,9 @@ URDF's meshes, the joint limits, the URDF's velocity limits and the Panda's acce
 - **kto-line**, **kto-ours**: Drake's KinematicTrajectoryOptimization (a B-spline of 12 control
   points, order 4; duration and path length costs; position, velocity and acceleration bounds;
   rest at both ends) with MinimumDistanceLowerBoundConstraint (1 mm) at 25 path parameters,
-  solved by ``pydrake.solvers.Solve`` (SNOPT in the wheel), seeded with the straight line in
-  joint space or with the path of our answer.
+  solved by ``pydrake.solvers.Solve`` (SNOPT in the wheel, its "Time limit" the problem's
+  time limit for each solve), seeded with the straight line in joint space (first solved
+  without the obstacles, Drake's recipe) or with the path of our answer.
 
 Planning time: the wall time of the method's call (ours: ``planner.plan`` with its collision
 model's construction; OMPL: RRT-Connect + simplification + TOPP-RA; KTO: building the program
@@ -212,15 +213,19 @@ class DrakeScene:
         ]
 
 
-def kto_plan(ds: DrakeScene, q0, qg, *, seed_path=None, control_points: int = 12, samples: int = 25):
+def kto_plan(
+    ds: DrakeScene, q0, qg, *, time_limit: float, seed_path=None, control_points: int = 12, samples: int = 25
+):
     """Return (times, q, qd, qdd) of KTO with MinimumDistanceLowerBoundConstraint, or raise RuntimeError."""
     from pydrake.multibody.inverse_kinematics import MinimumDistanceLowerBoundConstraint
     from pydrake.planning import KinematicTrajectoryOptimization
-    from pydrake.solvers import Solve
+    from pydrake.solvers import SnoptSolver, Solve, SolverOptions
     from pydrake.trajectories import BsplineTrajectory
 
     plant = ds.plant
     n = plant.num_positions()
+    options = SolverOptions()
+    options.SetOption(SnoptSolver.id(), "Time limit", float(time_limit))
     trajopt = KinematicTrajectoryOptimization(n, control_points, spline_order=4)
     prog = trajopt.get_mutable_prog()
     trajopt.AddDurationCost(1.0)
@@ -239,7 +244,7 @@ def kto_plan(ds: DrakeScene, q0, qg, *, seed_path=None, control_points: int = 12
         # Drake's tutorial recipe: solve without obstacles from the straight line, then add them
         guess = np.linspace(q0, qg, control_points)
         trajopt.SetInitialGuess(BsplineTrajectory(trajopt.basis(), [g.reshape(n, 1) for g in guess]))
-        first = Solve(prog)
+        first = Solve(prog, solver_options=options)
         if first.is_success():
             trajopt.SetInitialGuess(trajopt.ReconstructTrajectory(first))
     else:
@@ -251,7 +256,7 @@ def kto_plan(ds: DrakeScene, q0, qg, *, seed_path=None, control_points: int = 12
     collision = MinimumDistanceLowerBoundConstraint(plant, 0.001, ds.plant_context, None, 0.01)
     for s in np.linspace(0, 1, samples):
         trajopt.AddPathPositionConstraint(collision, s)
-    result = Solve(prog)
+    result = Solve(prog, solver_options=options)
     if not result.is_success():
         raise RuntimeError(f"KTO: {result.get_solver_id().name()} returned {result.get_solution_result()}")
     traj = trajopt.ReconstructTrajectory(result)
@@ -336,7 +341,7 @@ def main(argv=None) -> int:
                     seed = np.array([p["positions"] for p in ours["message"]["points"]])
                 tick = time.perf_counter()
                 try:
-                    t, q, qd, qdd = kto_plan(ds, q0, qg, seed_path=seed)
+                    t, q, qd, qdd = kto_plan(ds, q0, qg, seed_path=seed, time_limit=args.time_limit)
                     msg = _message(ds.names, t, q, qd, qdd, {"status": "solved"})
                 except RuntimeError as exc:
                     msg = {

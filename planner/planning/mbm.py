@@ -710,9 +710,11 @@ def _pool(workers: int):
 def _pooled(tasks: list[_Task], workers: int):
     """Yield (task, _solve(task)) from a process pool, one problem per worker at a time.
 
-    A worker that dies, or that overruns its problem's time limit by ``_GRACE`` seconds (a
-    native call its alarm cannot interrupt), ends the pool: its problem gets an "error" or
-    "time_limit" record, the other problems in flight are queued again on a new pool.
+    A worker that overruns its problem's time limit by ``_GRACE`` seconds (a native call its
+    alarm cannot interrupt) ends the pool: its problem gets a "time_limit" record, the other
+    problems in flight are queued again on a new pool. A worker that dies breaks the pool
+    without saying which problem it ran: the first problem found broken gets an "error" record
+    and the others are queued again (each restart settles one problem, so the run ends).
     """
     from planner.sweep.execute import _stop
 
@@ -833,6 +835,7 @@ def run(
         unusable ``out``. A failed problem never raises: its record says why.
     """
     from planner._atomic import OutputSet
+    from planner._silence import silenced
     from planner.planning import summary as summaries
 
     workers = check_count(workers, "workers", min=1, cap=256)
@@ -843,7 +846,8 @@ def run(
     srdf = os.path.abspath(as_path(srdf, "srdf"))
     spheres = None if spheres is None else os.path.abspath(as_path(spheres, "spheres"))
     tip = default_tip(robot) if tip is None else as_label(tip, "tip")
-    arm = _arm(robot, srdf, spheres, tip)
+    with silenced():
+        arm = _arm(robot, srdf, spheres, tip)
     options: dict = {"seed": seed, "margin": margin}
     if a_max is not None:
         options["a_max"] = as_rates(a_max if np.ndim(a_max) else [a_max] * arm.n, arm.n, "a_max [rad/s²]")
