@@ -15,9 +15,10 @@ URDF's meshes, the joint limits, the URDF's velocity limits and the Panda's acce
 - **kto-line**, **kto-ours**: Drake's KinematicTrajectoryOptimization (a B-spline of 12 control
   points, order 4; duration and path length costs; position, velocity and acceleration bounds;
   rest at both ends) with MinimumDistanceLowerBoundConstraint (1 mm) at 25 path parameters,
-  solved by ``pydrake.solvers.Solve`` (SNOPT in the wheel, its "Time limit" the problem's
-  time limit for each solve), seeded with the straight line in joint space (first solved
-  without the obstacles, Drake's recipe) or with the path of our answer.
+  solved by ``pydrake.solvers.Solve`` (SNOPT in the wheel, ``KTO_MAJOR_ITERATIONS`` major
+  iterations and the problem's time limit for each solve), seeded with the straight line in
+  joint space (first solved without the obstacles, Drake's recipe) or with the path of our
+  answer.
 
 Planning time: the wall time of the method's call (ours: ``planner.plan`` with its collision
 model's construction; OMPL: RRT-Connect + simplification + TOPP-RA; KTO: building the program
@@ -56,6 +57,9 @@ PROBLEMS = DATA / "problems"
 #: Franka Panda joint acceleration limits [rad/s²] (datasheet).
 PANDA_A_MAX = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
 METHODS = ("ours", "ompl", "kto-line", "kto-ours")
+#: SNOPT's major iterations per KTO solve (its "Time limit" option was not honoured in a trial:
+#: a solve ran 132 s with a 20 s limit); SNOPT's default is 1000.
+KTO_MAJOR_ITERATIONS = 150
 
 
 def _message(names, times, q, qd, qdd, planner: dict) -> dict:
@@ -226,6 +230,7 @@ def kto_plan(
     n = plant.num_positions()
     options = SolverOptions()
     options.SetOption(SnoptSolver.id(), "Time limit", float(time_limit))
+    options.SetOption(SnoptSolver.id(), "Major iterations limit", KTO_MAJOR_ITERATIONS)
     trajopt = KinematicTrajectoryOptimization(n, control_points, spline_order=4)
     prog = trajopt.get_mutable_prog()
     trajopt.AddDurationCost(1.0)

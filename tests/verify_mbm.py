@@ -24,8 +24,10 @@ What a trajectory must meet (the first failure is reported):
   - no contact on the exact model: ``pinocchio.computeCollisions`` over the arm's self pairs
     (SRDF's and the scene's allowed pairs removed) and the arm against every scene object.
 
-The clearance reported is the smallest exact distance (``computeDistances``) at the points
-themselves (a sample of the motion, not a proven bound).
+The contacts are found by ``computeCollisions`` through Pinocchio's broadphase (an AABB tree
+over the same pairs). The clearance reported is the smallest exact distance
+(``computeDistances``) at ``DISTANCE_POINTS`` of the points, evenly spread (a sample of the
+motion, not a bound: mesh distances cost ~0.1 s per configuration).
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ import yaml
 DT = 1e-3
 #: [s] Largest spacing of the written points (plus a nanosecond of rounding).
 MAX_SPACING = 0.01 + 1e-9
+#: Points (evenly spread, the ends included) at which the exact distance is computed.
+DISTANCE_POINTS = 25
 #: Tolerances: positions [rad] to the limits, rate ratios, end states [rad, rad/s, rad/s²].
 POSITION_TOL = 1e-9
 RATIO_TOL = 1e-9
@@ -155,6 +159,11 @@ class ExactModel:
                     self.geom.addCollisionPair(pin.CollisionPair(i, g))
         self.data = self.model.createData()
         self.gdata = pin.GeometryData(self.geom)
+        # the broadphase (AABB tree) skips the pairs whose boxes are apart; it checks the same
+        # active pairs of the geometry model as the plain loop
+        self.broadphase = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
+            self.model, self.geom, self.gdata
+        )
         self.lower = self.model.lowerPositionLimit.copy()
         self.upper = self.model.upperPositionLimit.copy()
         self.velocity = self.model.velocityLimit.copy()
@@ -180,7 +189,7 @@ class ExactModel:
 
     def collides(self, q: np.ndarray) -> bool:
         """Return whether any checked pair is in contact at the model configuration q."""
-        return bool(self.pin.computeCollisions(self.model, self.data, self.geom, self.gdata, q, True))
+        return bool(self.pin.computeCollisions(self.model, self.data, self.broadphase, q, True))
 
     def first_contact(self, q: np.ndarray) -> str:
         """Return the names of the pair in contact at q (after :meth:`collides` found one)."""
@@ -341,7 +350,8 @@ def verify_message(
             )
             verdict.contact = True
             break
-    verdict.min_distance = min(exact.distance(q) for q in exact.full(Q, columns))
+    sample = np.unique(np.linspace(0, len(t) - 1, DISTANCE_POINTS).round().astype(int))
+    verdict.min_distance = min(exact.distance(q) for q in exact.full(Q[sample], columns))
     if failures:
         verdict.ok = False
         verdict.failure = min(failures)[1]
