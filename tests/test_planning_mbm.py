@@ -458,3 +458,33 @@ def test_planner_on_the_140_mbm_problems(tmp_path):
     assert verified >= 0.98 * 140, res.summary["failures"]
     assert violations == 0
     assert np.median(cpu) <= 1.0 and np.quantile(cpu, 0.95) <= 10.0
+
+
+def test_verifier_broadphase_agrees_with_every_pair():
+    """The broadphase finds a contact exactly where the loop over every pair does (300 configurations)."""
+    import pinocchio as pin
+
+    exact = verify.ExactModel(str(URDF), str(SRDF), str(PROBLEMS / "cage_panda" / "scene0001.yaml"))
+    rng = np.random.default_rng(7)
+    Q = rng.uniform(exact.lower, exact.upper, (300, exact.model.nq))
+    plain = [
+        bool(pin.computeCollisions(exact.model, exact.data, exact.geom, exact.gdata, q, True)) for q in Q
+    ]
+    assert [exact.collides(q) for q in Q] == plain
+    assert 30 < sum(plain) < 270  # both verdicts occur
+
+
+@pytest.mark.parametrize("scenario", ["box_panda", "cage_panda", "bookshelf_tall_panda"])
+def test_verifier_scene_reader_agrees_with_scene_from_moveit(scenario):
+    """PyYAML + the verifier's quaternions against planner.collision's reader: same objects, poses, sizes."""
+    path = PROBLEMS / scenario / "scene0001.yaml"
+    shapes, allowed = verify.read_scene(str(path))
+    scene = pl.collision.Scene.from_moveit(path)
+    ours = [(o.name, s) for o in scene.objects for s in o.shapes]
+    assert [s[0] for s in shapes] == [name for name, _ in ours]
+    for (_, kind, dims, T), (_, s) in zip(shapes, ours, strict=True):
+        assert s.kind == kind
+        np.testing.assert_allclose(s.pose, T, atol=1e-12)
+        expected = {"box": dims, "sphere": dims, "cylinder": [dims[1], dims[0]]}[kind]  # (radius, length)
+        np.testing.assert_allclose(s.dims, expected)
+    assert {frozenset(p) for p in scene.allowed} == allowed
