@@ -19,25 +19,30 @@ limits): each step solves the bound-constrained damped least-squares problem
     δ = argmin ½‖J δ − e‖² + ½ λ ‖δ‖²   s.t.   max(lower − q, −Δ) ≤ δ ≤ min(upper − q, Δ),
     λ = μ E + λ̄,   E = ½‖e‖²,
 
-exactly, by a primal active set over the n box constraints (:func:`box_lm_step`: each
-sub-problem is the augmented least-squares system [J_F; √λ I] δ_F = [e − J_A δ_A; 0],
-solved by QR). A step is kept when ‖e‖ decreases (μ ← max(μ/10, 1)), else μ ← 10 μ. The
-search stops at ‖e‖ ≤ tol, at a stall (μ > 10⁸), or when ‖e‖ has not halved for
-``patience`` iterations (at most ``REACH_CAP · patience`` in all).
+exactly, by a primal active set over the n box constraints started from the unconstrained
+minimizer clipped into the box (:func:`box_lm_step`: each sub-problem is the augmented
+least-squares system [J_F; √λ I] δ_F = [e − J_A δ_A; 0], solved by QR). A step is kept
+when ‖e‖ decreases (μ ← max(μ/10, 1)), else μ ← 10 μ. The search stops at ‖e‖ ≤ tol, at a
+stall (μ > 10⁸), or when ‖e‖ has not halved for ``patience`` iterations (at most
+``REACH_CAP · patience`` in all).
 
 **Nearest** (eq. 5 of Hersch & Billard, min ½‖q − q_ref‖² on the solutions): from a
-solution q, the step δ = argmin ½‖q + δ − q_ref‖² s.t. J_F δ_F = e over the joints F not
-held at a limit (δ_F = −d_F + J_F⁺ (e + J_F d_F), d = q − q_ref; a joint that δ would push
-out of its limits is held at the limit), clipped into
-and a trust radius, followed by Gauss–Newton restoration onto e = 0; a step is kept when
-the restored point is a solution nearer to q_ref. The fixed point, δ_F = 0, is the
-stationarity d_F ∈ range(J_Fᵀ) of eq. 5 (a KKT point).
+solution q, the step δ = argmin dᵀδ + ½β‖δ‖² s.t. J_F δ_F = e over the joints F not held
+at a limit (δ_F = −d_F/β + J_F⁺ (e + J_F d_F/β), d = q − q_ref; a joint that δ would push
+out of its limits is held at the limit), clipped into a trust radius, followed by
+Gauss–Newton restoration onto e = 0; a step is kept when the restored point is a solution
+nearer to q_ref. β is the Barzilai–Borwein secant estimate of the distance's curvature
+along the solutions (1 at the start: the projected-gradient step; for a 7-joint arm and a
+pose target the solutions form a curve and β is the secant of its 1-D problem). The fixed
+point, δ_F = 0, is the stationarity d_F ∈ range(J_Fᵀ) of eq. 5 (a KKT point).
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
+import threading
 import weakref
 
 import numpy as np
@@ -45,7 +50,7 @@ import pinocchio as pin
 
 from planner._native import compile_enabled, load_library
 
-__all__ = ["Chain", "Search", "box_lm_step", "chain_of", "compiled", "nearest", "reach"]
+__all__ = ["Chain", "Search", "box_lm_step", "chain_of", "compiled", "nearest", "reach", "restart_blocks"]
 
 MAX_STEP = 0.5  # Δ [rad or m]: largest change of one joint in one reach step
 DAMPING_FLOOR = 1e-12  # λ̄ [m², rad²]: keeps the step defined at a singular solution
@@ -55,6 +60,8 @@ TIGHT = 1e-14  # restoration target inside the nearest phase
 RESTORE_STEPS = 8  # Gauss–Newton steps of one restoration
 NEAREST_RADIUS = 0.5  # first trust radius of the nearest phase [rad or m]
 STEP_TINY = 1e-13  # a nearest step this small is the KKT point
+RESOLUTION = 2.2e-8  # √(2ε): a rejected nearest step below RESOLUTION · ‖q − q_ref‖ / √β ends it
+BETA_MIN, BETA_MAX = 0.05, 20.0  # safeguards of the nearest phase's curvature estimate β
 MAX_JOINTS_COMPILED = 32  # the C code's fixed array size (MAXN)
 
 _SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "numeric_lm.c")
@@ -88,8 +95,26 @@ class Chain:
         self.free_lower, self.free_upper = np.full(arm.n, -free), np.full(arm.n, free)
         names = ("packed", "lower", "upper", "free_lower", "free_upper")
         self.ptr = {name: getattr(self, name).ctypes.data for name in names}
+        self.search_args = tuple(self.ptr[name] for name in names)  # the first five of nlm_search
+        self._scratch = threading.local()
         # (centre, radius) of the hand's reach, set by solve_numeric
         self.reach_bound: tuple[np.ndarray, float] | None = None
+        self.restarts: dict[tuple[int, int], np.ndarray] = {}  # first restart blocks (restart_blocks)
+
+    def scratch(self) -> tuple[np.ndarray, int]:
+        """Return this thread's work buffer of :meth:`Search.starts` and its address.
+
+        19 + 4n doubles: the target pose (16, row-major), the state of nlm_search (3), then
+        q, over, the first start and q_ref (n each). One per thread, its address looked up
+        once (that lookup costs more than a short search); a call fills it first.
+        """
+        local = self._scratch
+        try:
+            return local.buf, local.address
+        except AttributeError:
+            local.buf = np.zeros(19 + 4 * self.n)
+            local.address = local.buf.ctypes.data
+            return local.buf, local.address
 
     def error_jacobian(self, q: np.ndarray, p_target, R_target) -> tuple[np.ndarray, np.ndarray]:
         """E (m,) and J (m, n) at q (m = 6 for a pose target, else 3), through Pinocchio."""
@@ -103,6 +128,43 @@ class Chain:
 
 
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+RESTART_BLOCK = 256  # restart points drawn per block (the first block of a seed is cached)
+_RESTART_TABLES = 16  # seeds whose first block a chain keeps
+
+
+def restart_blocks(chain: Chain, seed: int, restarts: int):
+    """Yield the ``restarts`` random in-limit starts of ``seed`` as (k, n) arrays, k ≤ RESTART_BLOCK.
+
+    The rows are ``numpy.random.default_rng(seed).uniform(lower, upper)`` drawn ``restarts``
+    times, in order (one draw of shape (k, n) gives the same numbers as k draws of shape
+    (n,)). The first block of each of the last ``_RESTART_TABLES`` (seed, count) pairs is
+    kept on the chain: drawing it costs more than a successful search.
+    """
+    if restarts <= 0:
+        return
+    first = min(restarts, RESTART_BLOCK)
+    key = (int(seed), first) if isinstance(seed, (int, np.integer)) else None  # other seeds: not kept
+    table = chain.restarts.get(key) if key is not None else None
+    rng = None
+    if table is None:
+        rng = np.random.default_rng(seed)
+        table = rng.uniform(chain.lower, chain.upper, (first, chain.n))
+        table.flags.writeable = False
+        if key is not None:
+            if len(chain.restarts) >= _RESTART_TABLES:  # the oldest goes (another thread may be first)
+                with contextlib.suppress(StopIteration, RuntimeError):
+                    chain.restarts.pop(next(iter(chain.restarts)), None)
+            chain.restarts[key] = table
+    yield table
+    left = restarts - first
+    if left > 0:
+        if rng is None:
+            rng = np.random.default_rng(seed)
+            rng.uniform(chain.lower, chain.upper, (first, chain.n))  # the cached block's draws
+        while left > 0:
+            k = min(left, RESTART_BLOCK)
+            yield rng.uniform(chain.lower, chain.upper, (k, chain.n))
+            left -= k
 
 
 def chain_of(arm) -> Chain:
@@ -123,16 +185,21 @@ def _damped_lstsq(JF: np.ndarray, r: np.ndarray, lam: float) -> np.ndarray:
 def box_lm_step(J: np.ndarray, e: np.ndarray, lam: float, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
     """δ = argmin ½‖J δ − e‖² + ½ λ ‖δ‖² s.t. lb ≤ δ ≤ ub (lb ≤ 0 ≤ ub, λ > 0).
 
-    Primal active set from the feasible δ = 0: the free variables F move toward the
-    minimizer with the others held at their bounds, as far as the box lets them (the
-    blocking variable joins the held set); at a sub-problem minimizer, a held variable
-    whose gradient g = Jᵀ(J δ − e) + λ δ points into the box (g < 0 at its lower bound,
-    > 0 at its upper) is released, the most violating first. Finite (strictly convex
-    objective); the result satisfies the KKT conditions of the box problem.
+    Primal active set from the unconstrained minimizer clipped into the box (a feasible
+    point; the clipped variables, held at their bounds, are usually the final active set):
+    the free variables F move toward the minimizer with the others held at their bounds, as
+    far as the box lets them (the blocking variable joins the held set); at a sub-problem
+    minimizer, a held variable whose gradient g = Jᵀ(J δ − e) + λ δ points into the box
+    (g < 0 at its lower bound, > 0 at its upper) is released, the most violating first.
+    Finite (strictly convex objective); the result satisfies the KKT conditions of the box
+    problem.
     """
     n = J.shape[1]
-    dq = np.zeros(n)
-    held = np.zeros(n, dtype=bool)
+    x = _damped_lstsq(J, e, lam)
+    held = (x > ub) | (x < lb)
+    dq = np.clip(x, lb, ub)
+    if not held.any():
+        return dq
     for _ in range(4 * n + 4):
         free = ~held
         r = e - J[:, held] @ dq[held]
@@ -198,8 +265,11 @@ def reach(chain: Chain, q, p_t, R_t, lower, upper, *, tol: float, patience: int)
     return q, err
 
 
-def _restore(chain: Chain, q, p_t, R_t, lower, upper) -> tuple[np.ndarray, float]:
-    """Gauss–Newton (λ = λ̄) box steps from q back onto e = 0, while ‖e‖ decreases."""
+def _restore(chain: Chain, q, p_t, R_t, lower, upper) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+    """Gauss–Newton (λ = λ̄) box steps from q back onto e = 0, while ‖e‖ decreases.
+
+    Returns (q, ‖e(q)‖, e(q), J(q)).
+    """
     e, J = chain.error_jacobian(q, p_t, R_t)
     err = float(np.linalg.norm(e))
     for _ in range(RESTORE_STEPS):
@@ -212,7 +282,7 @@ def _restore(chain: Chain, q, p_t, R_t, lower, upper) -> tuple[np.ndarray, float
         if not err_new < err:
             break
         q, e, J, err = q_new, e_new, J_new, err_new
-    return q, err
+    return q, err, e, J
 
 
 def _nearest_step(J: np.ndarray, e: np.ndarray, d: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
@@ -239,30 +309,56 @@ def _nearest_step(J: np.ndarray, e: np.ndarray, d: np.ndarray, lb: np.ndarray, u
     return dq
 
 
+def _projected(J: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """P d = d − J⁺ J d (n,): d projected onto the null space of J (the tangent of the solutions)."""
+    return d - _damped_lstsq(J, J @ d, DAMPING_FLOOR)
+
+
+def _curvature(s: np.ndarray, y: np.ndarray) -> float:
+    """β = sᵀy / sᵀs, within [BETA_MIN, BETA_MAX]; 1 when sᵀy ≤ 0 (no positive curvature seen)."""
+    sy = float(s @ y)
+    return min(max(sy / float(s @ s), BETA_MIN), BETA_MAX) if sy > 0.0 else 1.0
+
+
 def nearest(chain: Chain, q, q_ref, p_t, R_t, lower, upper, *, tol: float, max_iter: int) -> np.ndarray:
     """Descend from a solution q toward q_ref along the solutions.
 
     Descent from a solution q (‖e(q)‖ ≤ tol) toward q_ref along the solutions; returns a
-    solution at least as near q_ref (a KKT point of eq. 5 when it converges).
+    solution at least as near q_ref (a KKT point of eq. 5 when it converges). Each step
+    solves the model min dᵀδ + ½β‖δ‖² s.t. J_F δ_F = e (:func:`_nearest_step` with d/β),
+    β the Barzilai–Borwein estimate sᵀy / sᵀs of the distance's curvature along the
+    solutions from the last kept step s and the change y of the projected gradient P d
+    (:func:`_projected`, :func:`_curvature`); β = 1 is the projected-gradient step. It stops
+    at a step shorter than ``STEP_TINY``, or at a rejected step δ with
+    ‖δ‖ < ``RESOLUTION`` · ‖q − q_ref‖ / √β: the model predicts a change of the distance of
+    ≈ β‖δ‖² / (2‖q − q_ref‖), below its rounding ε‖q − q_ref‖ there (RESOLUTION = √(2ε)), so
+    such a step cannot be accepted whatever its radius (q is the KKT point to rounding).
     """
-    q_r, err_r = _restore(chain, q, p_t, R_t, lower, upper)
+    q_r, err_r, e_r, J_r = _restore(chain, q, p_t, R_t, lower, upper)
     if err_r <= tol:
-        q = q_r
-    radius = NEAREST_RADIUS
-    dist = float(np.linalg.norm(q - q_ref))
-    for _ in range(max_iter):
+        q, e, J = q_r, e_r, J_r
+    else:
         e, J = chain.error_jacobian(q, p_t, R_t)
-        dq = _nearest_step(J, e, q - q_ref, lower - q, upper - q)
+    radius, beta = NEAREST_RADIUS, 1.0
+    dist = float(np.linalg.norm(q - q_ref))
+    g = _projected(J, q - q_ref)
+    for _ in range(max_iter):
+        dq = _nearest_step(J, e, (q - q_ref) / beta, lower - q, upper - q)
         step = float(np.max(np.abs(dq)))
         if step < STEP_TINY:
             break
+        length = float(np.linalg.norm(dq))
         dq = np.clip(dq, -radius, radius)
-        q_new, err_new = _restore(chain, q + dq, p_t, R_t, lower, upper)
+        q_new, err_new, e_new, J_new = _restore(chain, q + dq, p_t, R_t, lower, upper)
         dist_new = float(np.linalg.norm(q_new - q_ref))
         if err_new <= tol and dist_new < dist:
-            q, dist = q_new, dist_new
+            g_new = _projected(J_new, q_new - q_ref)
+            beta = _curvature(q_new - q, g_new - g)
+            q, e, J, g, dist = q_new, e_new, J_new, g_new, dist_new
             radius = min(2.0 * radius, 1.0)
         else:
+            if length * np.sqrt(beta) < RESOLUTION * dist:
+                break
             radius = 0.25 * min(radius, step)
             if radius < 1e-12:
                 break
@@ -282,6 +378,25 @@ def _library():
             lib.nlm_reach.restype = f64
             lib.nlm_nearest.argtypes = [ptr, ptr, ptr, ptr, i32, ptr, ptr, f64, i32, ptr]
             lib.nlm_nearest.restype = None
+            lib.nlm_search.argtypes = [
+                ptr,
+                ptr,
+                ptr,
+                ptr,
+                ptr,
+                ptr,
+                i32,
+                ptr,
+                ptr,
+                i32,
+                f64,
+                i32,
+                i32,
+                ptr,
+                i32,
+            ]
+            lib.nlm_search.argtypes += [ptr, ptr, ptr]
+            lib.nlm_search.restype = i32
         _LIBRARY.append(lib)
     return _LIBRARY[0]
 
@@ -310,18 +425,26 @@ class Search:
         self.p_t = target[:3, 3] if self.pose else target
         self.R_t = target[:3, :3] if self.pose else None
         if self.pose:
-            T = np.ascontiguousarray(target, dtype=float)
+            T = target.ravel().copy()
         else:
-            T = np.eye(4)
-            T[:3, 3] = target
-        self._T = T
-        self._evals = np.zeros(1)
-        self._ptr = (T.ctypes.data, self._evals.ctypes.data)
+            T = np.zeros(16)
+            T[0] = T[5] = T[10] = T[15] = 1.0
+            T[3], T[7], T[11] = target
+        self._target = T  # the target pose, row-major (16,)
+        self._state = np.zeros(3)  # FK/Jacobian evaluations, smallest error, "over" flag (nlm_search)
+        self._addresses: tuple[int, int] | None = None
+
+    @property
+    def _ptr(self) -> tuple[int, int]:
+        """The addresses of the target pose and of the state, for the calls outside :meth:`starts`."""
+        if self._addresses is None:
+            self._addresses = (self._target.ctypes.data, self._state.ctypes.data)
+        return self._addresses
 
     @property
     def evals(self) -> int:
         """Count the FK/Jacobian evaluations of the compiled calls so far."""
-        return int(self._evals[0])
+        return int(self._state[0])
 
     def _bounds(self, free: bool):
         c = self.chain
@@ -362,6 +485,43 @@ class Search:
             evals,
         )
         return q
+
+    def starts(
+        self, first: np.ndarray, blocks, *, tol: float, patience: int, q_ref=None, nearest_iter: int = 0
+    ):
+        """Run the starts of :func:`planner.ik.numeric._search` in C (compiled ``lib`` only).
+
+        From ``first`` (n,) clipped into the limits, then, only when it fails, from the rows
+        of each C-contiguous float64 (k, n) array of
+        the iterable ``blocks`` (drawn when needed) until a start reaches the target; that
+        solution then descends toward ``q_ref`` (:meth:`nearest`, ``nearest_iter`` steps)
+        when one is given. Returns (q, error, over): the configuration (the last one tried
+        when every start fails), the smallest error seen [m and rad], and the first
+        solution without limits that does not wrap into them (None if none).
+        """
+        c, lib = self.chain, self.lib
+        n = c.n
+        buf, base = c.scratch()
+        buf[:16] = self._target
+        buf[16], buf[17], buf[18] = self._state[0], np.inf, 0.0
+        buf[19 + 2 * n : 19 + 3 * n] = first
+        ref, steps = None, 0
+        if q_ref is not None and nearest_iter > 0:
+            buf[19 + 3 * n :] = q_ref
+            ref, steps = base + 8 * (19 + 3 * n), int(nearest_iter)
+        at, state = base + 8 * 19, base + 8 * 16
+        tail = (tol, int(patience), int(c.wraps), ref, steps, at, at + 8 * n, state)
+        head = (*c.search_args, base, int(self.pose))
+        found = lib.nlm_search(*head, at + 16 * n, None, 0, *tail)
+        if found == -2:
+            for block in blocks:
+                address = block.__array_interface__["data"][0]
+                found = lib.nlm_search(*head, None, address, block.shape[0], *tail)
+                if found != -2:
+                    break
+        self._state[0] = buf[16]
+        over = buf[19 + n : 19 + 2 * n].copy() if buf[18] else None
+        return buf[19 : 19 + n].copy(), float(buf[17]), over
 
     def error_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
         """E (m,) and J (m, n) at q from the compiled chain (Python path: Pinocchio)."""
