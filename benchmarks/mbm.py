@@ -60,6 +60,8 @@ METHODS = ("ours", "ompl", "kto-line", "kto-ours")
 #: SNOPT's major iterations per KTO solve (its "Time limit" option was not honoured in a trial:
 #: a solve ran 132 s with a 20 s limit); SNOPT's default is 1000.
 KTO_MAJOR_ITERATIONS = 150
+#: TOPP-RA's grid over the path parameter (its limits hold at the grid points only).
+TOPPRA_GRIDPOINTS = 1000
 
 
 def _message(names, times, q, qd, qdd, planner: dict) -> dict:
@@ -106,7 +108,7 @@ def _problems(folder: Path):
 # -- OMPL RRT-Connect + simplification + TOPP-RA ---------------------------------------------
 
 
-def ompl_plan(exact, names, q0, qg, *, time_limit: float):
+def ompl_plan(exact, names, q0, qg, *, time_limit: float, scale: float = 1.0):
     """Return (times, q, qd, qdd) of RRT-Connect + simplify + TOPP-RA, or raise RuntimeError."""
     import toppra as ta
     import toppra.algorithm as algo
@@ -150,13 +152,14 @@ def ompl_plan(exact, names, q0, qg, *, time_limit: float):
         way = np.vstack([q0, qg])
     s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(way, axis=0), axis=1))]
     s /= s[-1]
-    v = exact.velocity[cols]
+    v, a = scale * exact.velocity[cols], scale * PANDA_A_MAX
     spline = ta.SplineInterpolator(s, way)
     cons = [
         constraint.JointVelocityConstraint(np.vstack([-v, v]).T),
-        constraint.JointAccelerationConstraint(np.vstack([-PANDA_A_MAX, PANDA_A_MAX]).T),
+        constraint.JointAccelerationConstraint(np.vstack([-a, a]).T),
     ]
-    instance = algo.TOPPRA(cons, spline, parametrizer="ParametrizeConstAccel")
+    grid = np.linspace(0.0, 1.0, TOPPRA_GRIDPOINTS)
+    instance = algo.TOPPRA(cons, spline, gridpoints=grid, parametrizer="ParametrizeConstAccel")
     jt = instance.compute_trajectory(0.0, 0.0)
     if jt is None:
         raise RuntimeError("TOPP-RA found no parametrization")
@@ -218,7 +221,15 @@ class DrakeScene:
 
 
 def kto_plan(
-    ds: DrakeScene, q0, qg, *, time_limit: float, seed_path=None, control_points: int = 12, samples: int = 25
+    ds: DrakeScene,
+    q0,
+    qg,
+    *,
+    time_limit: float,
+    scale: float = 1.0,
+    seed_path=None,
+    control_points: int = 12,
+    samples: int = 25,
 ):
     """Return (times, q, qd, qdd) of KTO with MinimumDistanceLowerBoundConstraint, or raise RuntimeError."""
     from pydrake.multibody.inverse_kinematics import MinimumDistanceLowerBoundConstraint
@@ -236,9 +247,9 @@ def kto_plan(
     trajopt.AddDurationCost(1.0)
     trajopt.AddPathLengthCost(1.0)
     trajopt.AddPositionBounds(plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits())
-    v = plant.GetVelocityUpperLimits()
+    v, a = scale * plant.GetVelocityUpperLimits(), scale * PANDA_A_MAX
     trajopt.AddVelocityBounds(-v, v)
-    trajopt.AddAccelerationBounds(-PANDA_A_MAX, PANDA_A_MAX)
+    trajopt.AddAccelerationBounds(-a, a)
     trajopt.AddDurationConstraint(0.05, 20.0)
     trajopt.AddPathPositionConstraint(q0, q0, 0)
     trajopt.AddPathPositionConstraint(qg, qg, 1)
@@ -286,7 +297,19 @@ def main(argv=None) -> int:
     ap.add_argument("--time-limit", type=float, default=30.0)
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--out", default=None, help="folder for the answers (default: a temporary one)")
+    ap.add_argument(
+        "--peer-scale",
+        type=float,
+        default=0.98,
+        help="the peers plan to this fraction of the velocity and acceleration limits (default 0.98)",
+    )
+    ap.add_argument("--report", metavar="RECORDS", help="only print the tables of a saved records.json")
     args = ap.parse_args(argv)
+    if args.report:
+        saved = json.loads(Path(args.report).read_text())
+        rows = {m: {tuple(k.split("/")): r for k, r in recs.items()} for m, recs in saved["rows"].items()}
+        print(_report(rows, list(rows), saved["load"][0], saved["load"][1], saved["elapsed"], saved["args"]))
+        return 0
     methods = args.methods.split(",")
     src = _subset(PROBLEMS, args.per_scenario)
     out = Path(args.out or tempfile.mkdtemp(prefix="mbm-answers-"))
@@ -321,7 +344,9 @@ def main(argv=None) -> int:
         if "ompl" in methods:
             tick = time.perf_counter()
             try:
-                t, q, qd, qdd = ompl_plan(exact, names, q0, qg, time_limit=args.time_limit)
+                t, q, qd, qdd = ompl_plan(
+                    exact, names, q0, qg, time_limit=args.time_limit, scale=args.peer_scale
+                )
                 msg = _message(names, t, q, qd, qdd, {"status": "solved"})
             except RuntimeError as exc:
                 msg = {
@@ -346,7 +371,9 @@ def main(argv=None) -> int:
                     seed = np.array([p["positions"] for p in ours["message"]["points"]])
                 tick = time.perf_counter()
                 try:
-                    t, q, qd, qdd = kto_plan(ds, q0, qg, seed_path=seed, time_limit=args.time_limit)
+                    t, q, qd, qdd = kto_plan(
+                        ds, q0, qg, seed_path=seed, time_limit=args.time_limit, scale=args.peer_scale
+                    )
                     msg = _message(ds.names, t, q, qd, qdd, {"status": "solved"})
                 except RuntimeError as exc:
                     msg = {
@@ -379,67 +406,102 @@ def main(argv=None) -> int:
                 flush=True,
             )
     elapsed = time.perf_counter() - clock
-    records = {
-        m: {f"{k[0]}/{k[1]}": {x: y for x, y in r.items() if x != "message"} for k, r in rows[m].items()}
-        for m in methods
+    for m in methods:
+        for r in rows[m].values():
+            r["answered"] = bool(r["message"].get("points"))
+    saved = {
+        "rows": {
+            m: {f"{k[0]}/{k[1]}": {x: y for x, y in r.items() if x != "message"} for k, r in rows[m].items()}
+            for m in methods
+        },
+        "load": [start_load, os.getloadavg()],
+        "elapsed": elapsed,
+        "args": {
+            "per_scenario": args.per_scenario,
+            "time_limit": args.time_limit,
+            "peer_scale": args.peer_scale,
+        },
     }
-    (out / "records.json").write_text(json.dumps(records, indent=1))
-    print(_report(rows, methods, start_load, os.getloadavg(), elapsed, args))
+    (out / "records.json").write_text(json.dumps(saved, indent=1))
+    print(_report(rows, methods, start_load, os.getloadavg(), elapsed, saved["args"]))
     return 0
 
 
-def _report(rows, methods, load0, load1, elapsed, args) -> str:
+def _ratio(r, i: int) -> float | None:
+    ratios = r.get("ratios") or []
+    return ratios[i] if len(ratios) > i and ratios[i] is not None else None
+
+
+def _report(rows, methods, load0, load1, elapsed, args: dict) -> str:
     keys = sorted({k for m in methods for k in rows[m]})
     lines = [
-        f"Run: {len(keys)} problems ({args.per_scenario} per scenario), time limit "
-        f"{args.time_limit:g} s, {elapsed:.0f} s in all; load average {load0[0]:.1f} at the start, "
-        f"{load1[0]:.1f} at the end (2 cores).",
+        f"Run: {len(keys)} problems ({args['per_scenario']} per scenario), time limit "
+        f"{args['time_limit']:g} s, peers planned to {args['peer_scale']:g} × the rate limits, "
+        f"{elapsed:.0f} s in all; load average {load0[0]:.1f} at the start, {load1[0]:.1f} at the "
+        "end (2 cores).",
         "",
         "| method | verified | answered | contact-free | within limits | planning median [s] "
-        "| p95 [s] | motion T median [s] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| p95 [s] | motion T median [s] | peak v/v_max median | peak a/a_max median |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for m in methods:
         recs = [rows[m][k] for k in keys if k in rows[m]]
         ok = [r for r in recs if r["verified"]]
-        answered = [r for r in recs if r["message"].get("points")]
+        answered = [r for r in recs if r.get("answered")]
         free = sum(not r.get("contact", True) for r in answered)
         within = sum(not r.get("limits", True) for r in answered)
         times = np.array([r["time"] for r in recs if r["time"] is not None])
         T = np.array([r["T"] for r in ok])
-        med = f"{np.median(times):.3g}" if times.size else "-"
-        p95 = f"{np.quantile(times, 0.95):.3g}" if times.size else "-"
-        tm = f"{np.median(T):.3g}" if T.size else "-"
-        lines.append(
-            f"| {m} | {len(ok)}/{len(recs)} | {len(answered)} | {free} | {within} | {med} | {p95} | {tm} |"
-        )
+        vr = np.array([x for x in (_ratio(r, 0) for r in answered) if x is not None])
+        ar = np.array([x for x in (_ratio(r, 1) for r in answered) if x is not None])
+        cells = [
+            f"{len(ok)}/{len(recs)}",
+            str(len(answered)),
+            str(free),
+            str(within),
+            *(
+                f"{f(x):.3g}" if x.size else "-"
+                for f, x in ((np.median, times), (_p95, times), (np.median, T))
+            ),
+            *(f"{np.median(x):.4g}" if x.size else "-" for x in (vr, ar)),
+        ]
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        "Squared jerk at equal motion time, on the problems both verified: each peer's J rescaled "
-        "to our duration, J·(T/T_ours)⁵, as a ratio to ours (> 1: ours is smoother).",
+        "Squared jerk at equal motion time: each answer's J rescaled to our duration on the same "
+        "problem, J·(T/T_ours)⁵ (a uniform time scaling, which changes the rates but not the "
+        "path), as a ratio to ours (> 1: ours is smoother); on the problems where ours is "
+        "verified and the peer's answer is contact-free (its rate limits aside), and on those "
+        "both verified.",
         "",
-        "| peer | both verified | median J_peer/J_ours | ours lower on | peer only | ours only |",
-        "|---|---|---|---|---|---|",
+        "| peer | ours verified, peer contact-free | median J_peer/J_ours | ours lower on "
+        "| both verified | median J_peer/J_ours | peer only verified | ours only verified |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for m in methods:
         if m == "ours":
             continue
-        both, ratios, peer_only, ours_only = 0, [], 0, 0
+        free, both, peer_only, ours_only = [], [], 0, 0
         for k in keys:
             a, b = rows["ours"].get(k), rows[m].get(k)
             if a is None or b is None:
                 continue
+            ratio = None
+            if a["verified"] and b.get("answered") and b.get("contact") is False:
+                ratio = b["J"] * (b["T"] / a["T"]) ** 5 / a["J"]
+                free.append(ratio)
             if a["verified"] and b["verified"]:
-                both += 1
-                ratios.append(b["J"] * (b["T"] / a["T"]) ** 5 / a["J"])
+                both.append(ratio)
             elif b["verified"]:
                 peer_only += 1
             elif a["verified"]:
                 ours_only += 1
-        r = np.array(ratios)
-        med = f"{np.median(r):.3g}" if r.size else "-"
-        share = f"{np.mean(r > 1):.0%}" if r.size else "-"
-        lines.append(f"| {m} | {both} | {med} | {share} | {peer_only} | {ours_only} |")
+        f, g = np.array(free), np.array(both, dtype=float)
+        lines.append(
+            f"| {m} | {f.size} | {f'{np.median(f):.3g}' if f.size else '-'} | "
+            f"{f'{np.mean(f > 1):.0%}' if f.size else '-'} | {g.size} | "
+            f"{f'{np.median(g):.3g}' if g.size else '-'} | {peer_only} | {ours_only} |"
+        )
     lines += ["", "Failures:", ""]
     for m in methods:
         for k in keys:
@@ -447,6 +509,10 @@ def _report(rows, methods, load0, load1, elapsed, args) -> str:
             if r is not None and not r["verified"]:
                 lines.append(f"- {m} {k[0]}/{k[1]}: {r['failure']}")
     return "\n".join(lines)
+
+
+def _p95(x: np.ndarray) -> float:
+    return float(np.quantile(x, 0.95))
 
 
 if __name__ == "__main__":
