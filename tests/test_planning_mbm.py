@@ -138,7 +138,12 @@ def _empty(tmp_path: Path) -> Path:
 
 
 def test_default_tip():
+    from conftest import robot_urdf
+
     assert mbm.default_tip(URDF) == "panda_link7"
+    # example-robot-data's Panda: its fingers are prismatic joints after joint 7
+    assert mbm.default_tip(robot_urdf("panda_description/urdf/panda.urdf")) == "panda_link7"
+    assert mbm.default_tip(robot_urdf("ur_description/urdf/ur5_robot.urdf")) == "wrist_3_link"
 
 
 # -- the written trajectory -----------------------------------------------------------------

@@ -371,11 +371,13 @@ def find_problems(folder, arm) -> list[MbmProblem]:
 
 
 def default_tip(urdf) -> str:
-    """Return the link after the last moving joint of the URDF's deepest chain (the hand flange).
+    """Return the link after the last revolute joint of the URDF's deepest revolute chain (the flange).
 
     The frame whose pose is the arm's hand pose when ``--tip`` is not given: for the Panda
-    ``panda_link7``, for a UR5 ``wrist_3_link``. Every link with collision geometry is part of
-    the collision model whatever the tip (the links after it move rigidly with it).
+    ``panda_link7`` (its prismatic fingers come after it), for a UR5 ``wrist_3_link``; an arm
+    without revolute joints takes its deepest moving joint. Every link with collision geometry
+    is part of the collision model whatever the tip (the links after it move rigidly with it,
+    the joints after it held at 0).
 
     Raises
     ------
@@ -396,10 +398,15 @@ def default_tip(urdf) -> str:
         raise InvalidInput(f"{path}: not a readable URDF: {_one_line(exc)}") from None
     if model.njoints < 2:
         raise InvalidInput(f"{path}: the URDF has no moving joint")
-    depth = [0] * model.njoints
+    depth = [0] * model.njoints  # moving joints from the root to joint j
+    turns = [0] * model.njoints  # of them, revolute ones (a gripper's fingers are prismatic)
     for j in range(1, model.njoints):
         depth[j] = depth[model.parents[j]] + 1
-    deepest = max(range(1, model.njoints), key=lambda j: (depth[j], -j))
+        turns[j] = turns[model.parents[j]] + ("R" in model.joints[j].shortname())
+    if max(turns) > 0:  # the deepest revolute chain, ended at its last revolute joint
+        deepest = max(range(1, model.njoints), key=lambda j: (turns[j], -depth[j], -j))
+    else:
+        deepest = max(range(1, model.njoints), key=lambda j: (depth[j], -j))
     for frame in model.frames:
         if frame.parentJoint == deepest and frame.type == pin.FrameType.BODY:
             return str(frame.name)
