@@ -539,7 +539,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", required=True, metavar="URDF", help="the arm's URDF")
     p.add_argument("--srdf", required=True, metavar="SRDF", help="the arm's SRDF (pairs never checked)")
     p.add_argument("--spheres", metavar="URDF", help="a spherized URDF (default: a fitted proxy)")
-    p.add_argument("--tip", metavar="LINK", help="hand frame (default: the link after the last moving joint)")
+    p.add_argument(
+        "--tip", metavar="LINK", help="hand frame (default: the link after the last revolute joint)"
+    )
     p.add_argument("--out", default="planner-mbm", help="output folder (default: planner-mbm)")
     p.add_argument("--workers", type=_positive_int, default=1, help="worker processes (default 1: one core)")
     p.add_argument(
