@@ -20,6 +20,7 @@ import yaml
 from conftest import robot_urdf, rtb_urdf
 
 import planner as pl
+from planner.collision import cover, pieces
 from planner.collision import proxy as P
 from planner.collision.shapes import Shape
 
@@ -201,12 +202,12 @@ def test_primitives_are_contained(tmp_path):
 def test_tessellations_are_circumscribed_and_close(kind, dims):
     """Every point of the primitive is inside the polyhedron; the polyhedron is within the tolerance of it."""
     shape = Shape(kind, dims, np.eye(4))
-    pieces = P.tessellate(shape)
+    polyhedra = pieces.tessellate(shape)
     rng = np.random.default_rng(4)
     pts = _primitive_points(shape, 10_000, rng)
     inside_any = np.zeros(len(pts), dtype=bool)
     reach = 0.0
-    for piece in pieces:
+    for piece in polyhedra:
         T = piece.triangles()
         n = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
         n /= np.linalg.norm(n, axis=1, keepdims=True)
@@ -215,7 +216,7 @@ def test_tessellations_are_circumscribed_and_close(kind, dims):
         # how far the polyhedron's vertices (its farthest points) are outside the primitive
         reach = max(reach, float(_primitive_gap(shape, piece.vertices).max()))
     assert inside_any.all()
-    assert reach <= P.TESSELLATION_TOL * 1.001
+    assert reach <= pieces.TESSELLATION_TOL * 1.001
 
 
 def _primitive_gap(shape, V):
@@ -235,12 +236,12 @@ def _primitive_gap(shape, V):
 def test_the_proof_grows_a_sphere_that_misses_a_corner():
     """A sphere that misses a box's corner by 1 mm is grown just enough (checked on the corner itself)."""
     box = Shape.box(0.1, 0.1, 0.1)
-    pieces = P.tessellate(box)
+    solid = pieces.tessellate(box)[0]
     corner = 0.05 * np.sqrt(3)
     C = np.zeros((1, 3))
-    grown = P.prove_cover(pieces[0].simplices(), C, np.array([corner - 1e-3]))
+    grown = cover.prove_cover(solid.simplices(), C, np.array([corner - 1e-3]))
     assert corner <= grown[0] <= corner + 1e-6
-    untouched = P.prove_cover(pieces[0].simplices(), C, np.array([corner + 1e-3]))
+    untouched = cover.prove_cover(solid.simplices(), C, np.array([corner + 1e-3]))
     assert untouched[0] == corner + 1e-3
 
 
@@ -269,7 +270,7 @@ def test_fit_is_deterministic_and_cached(tmp_path, monkeypatch):
 
 def test_protrusion_is_reported_and_bounded(fitted):
     g = fitted.geometry
-    report = P.protrusion(g.bodies, g.proxy, points=2000)
+    report = cover.protrusion(g.bodies, g.proxy, points=2000)
     assert set(report.per_body) == {b.name for b in g.bodies}
     assert 0 < report.median <= report.maximum
     # each fitted sphere reaches at most its δ (≤ the ladder's top) plus its inflation beyond the body
@@ -395,3 +396,69 @@ def test_fitted_proxies_of_other_arms_contain_their_meshes(which):
         )
     g = arm.geometry
     assert _outside(g, np.random.default_rng(7)) == {b.name: 0 for b in g.bodies}
+
+
+# -- proxy clearance against coal's exact mesh distances -------------------------------------------
+
+
+def _bvh(shape):
+    import coal
+
+    V = shape.vertices @ shape.pose[:3, :3].T + shape.pose[:3, 3]
+    m = coal.BVHModelOBBRSS()
+    m.beginModel(len(shape.faces), len(V))
+    m.addVertices(np.ascontiguousarray(V))
+    m.addTriangles(np.ascontiguousarray(shape.faces))
+    m.endModel()
+    return m
+
+
+def test_proxy_clearance_never_exceeds_the_exact_one(fitted):
+    """Proxy distance ≤ coal's exact mesh distance, with 0 exceptions (spheres 5 mm smaller: some).
+
+    Random configurations and boxes: per body and box, and per enabled self pair, the distance of
+    the spheres is at most coal's distance between the exact meshes (0 when they overlap).
+    """
+    import coal
+
+    g = fitted.geometry
+    proxy = g.proxy
+    meshes = [[_bvh(s) for s in b.shapes] for b in g.bodies]
+    rng = np.random.default_rng(21)
+    req, res = coal.DistanceRequest(), coal.DistanceResult()
+
+    def exact(a, Ta, b, Tb):
+        res.clear()
+        return max(coal.distance(a, Ta, b, Tb, req, res), 0.0)
+
+    checked = exceptions = smaller = 0
+    for q in rng.uniform(fitted.lower, fitted.upper, (60, fitted.n)):
+        frames = _joint_frames(fitted, q[None])[0]
+        tf = [coal.Transform3s(frames[b.joint][:3, :3], frames[b.joint][:3, 3]) for b in g.bodies]
+        world = np.einsum(
+            "kij,kj->ki", frames[[g.bodies[i].joint for i in proxy.body], :3, :3], proxy.centers
+        )
+        world += frames[[g.bodies[i].joint for i in proxy.body], :3, 3]
+        for _ in range(3):
+            half = rng.uniform(0.01, 0.1, 3)
+            R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+            t = rng.uniform([-0.6, -0.6, -0.1], [0.6, 0.6, 1.0])
+            box, Tbox = coal.Box(*(2 * half)), coal.Transform3s(R, t)
+            p = np.abs((world - t) @ R) - half
+            sphere_d = np.linalg.norm(np.maximum(p, 0), axis=1) + np.minimum(p.max(axis=1), 0) - proxy.radii
+            for i in range(len(g.bodies)):
+                d_proxy = sphere_d[proxy.body == i].min()
+                d_exact = min(exact(m, tf[i], box, Tbox) for m in meshes[i])
+                checked += 1
+                exceptions += d_proxy > d_exact + 1e-9
+                smaller += d_proxy + 0.005 > d_exact + 1e-9
+        for a, b in g.self_pairs():
+            ia, ib = proxy.body == a, proxy.body == b
+            d = np.linalg.norm(world[ia][:, None] - world[ib][None], axis=2)
+            d_proxy = (d - proxy.radii[ia][:, None] - proxy.radii[ib][None]).min()
+            d_exact = min(exact(ma, tf[a], mb, tf[b]) for ma in meshes[a] for mb in meshes[b])
+            checked += 1
+            exceptions += d_proxy > d_exact + 1e-9
+    assert checked == 60 * (3 * len(g.bodies) + len(g.self_pairs()))
+    assert exceptions == 0
+    assert smaller > 0  # the check can fail: a proxy 5 mm thinner is caught
