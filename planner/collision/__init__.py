@@ -11,6 +11,7 @@ from planner.collision.bodies import ArmGeometry, Body, SphereProxy
 from planner.collision.certificate import Certificate, certify
 from planner.collision.cover import Protrusion, protrusion, prove_cover
 from planner.collision.geometry import GeometrySource, load_geometry, mesh_is_convex, read_mesh
+from planner.collision.model import CollisionModel, ExactPair, ProxyPair
 from planner.collision.pieces import Piece, tessellate
 from planner.collision.proxy import fit_proxy
 from planner.collision.scene import Scene, SceneObject
@@ -33,6 +34,9 @@ __all__ = [
     "tessellate",
     "Scene",
     "SceneObject",
+    "CollisionModel",
+    "ExactPair",
+    "ProxyPair",
     "Certificate",
     "certify",
 ]
