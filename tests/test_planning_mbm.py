@@ -493,3 +493,16 @@ def test_verifier_scene_reader_agrees_with_scene_from_moveit(scenario):
         expected = {"box": dims, "sphere": dims, "cylinder": [dims[1], dims[0]]}[kind]  # (radius, length)
         np.testing.assert_allclose(s.dims, expected)
     assert {frozenset(p) for p in scene.allowed} == allowed
+
+
+def test_command_progress_bar_stays_on_stderr(tmp_path, monkeypatch, capsys):
+    from planner import cli
+
+    src = tmp_path / "in"
+    _copy(src, "box_panda", "0001", scene=FAR_SCENE)
+    monkeypatch.setattr(mbm, "_default_plan", lambda: straight_plan)
+    args = ["mbm", str(src), "--robot", str(URDF), "--srdf", str(SRDF), "--spheres", str(SPHERES)]
+    assert cli.main([*args, "--out", str(tmp_path / "out"), "--progress"]) == 0
+    out = capsys.readouterr()
+    assert "1/1 cases" in out.err and "[" in out.err  # the bar, then cleared
+    assert out.out.startswith("| scenario |") and "\r" not in out.out
