@@ -351,13 +351,12 @@ def test_verifier_finds_limit_and_format_violations(arm):
 
 
 def test_run_with_a_process_pool_and_the_command(tmp_path, monkeypatch, capsys):
-    """``planner mbm`` with two workers: the same files as one process, the summary on stdout."""
+    """``planner mbm`` in one process, the summary on stdout; two workers write the same files."""
     from planner import cli
 
     src = tmp_path / "in"
     for number in ("0001", "0002", "0003"):
         _copy(src, "box_panda", number, scene=FAR_SCENE)
-    _run(src, tmp_path / "one")
     monkeypatch.setattr(mbm, "_default_plan", lambda: straight_plan)  # the command's planner
     code = cli.main(
         [
@@ -379,11 +378,10 @@ def test_run_with_a_process_pool_and_the_command(tmp_path, monkeypatch, capsys):
     pooled = _run(src, tmp_path / "two", workers=2)
     assert [r["status"] for r in pooled.records] == ["solved"] * 3
     for number in ("0001", "0002", "0003"):
-        a, b, c = (
-            json.loads((tmp_path / d / "box_panda" / f"{number}.json").read_text())
-            for d in ("one", "two", "cli")
+        a, b = (
+            json.loads((tmp_path / d / "box_panda" / f"{number}.json").read_text()) for d in ("two", "cli")
         )
-        assert a["points"] == b["points"] == c["points"]
+        assert a["points"] == b["points"] and a["points"]
 
 
 def test_time_limit_stops_a_problem(tmp_path):
