@@ -461,7 +461,11 @@ def joint_trajectory(traj, joint_names, *, spacing: float = POINT_SPACING) -> di
     the motion of a piecewise cubic is then one cubic, which the quintic Hermite interpolation
     of a ``joint_trajectory_controller`` reproduces exactly.
 
-    (A local writer until ``planner.export.joint_trajectory`` lands.)
+    Unlike :func:`planner.export.joint_trajectory`, which puts its points either where a
+    ``tol`` needs them (further than 10 ms apart) or uniformly at a ``rate`` (not at the
+    knots: there the controller's quintic is within a proven position deviation of the motion,
+    not equal to it), these points keep every knot, so that the executed motion is the
+    planned (certified) one.
 
     Parameters
     ----------
