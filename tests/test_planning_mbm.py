@@ -441,8 +441,10 @@ def test_planner_on_mbm_problems_passes_the_verifier(tmp_path, scenario):
 def test_planner_on_the_140_mbm_problems(tmp_path):
     """Issue 20: ≥ 98 % verified, planning median ≤ 1 s and p95 ≤ 10 s on one core, 0 limit violations.
 
-    One worker (one core). The times are each problem's processor time (``planning_cpu_s``:
-    one core's work, whatever else the machine runs); the wall times are in the summary.
+    One worker (one core: run it with ``OPENBLAS_NUM_THREADS=1`` so that NumPy's BLAS does not
+    add a second thread's time). The times are each problem's processor time
+    (``planning_cpu_s``: one core's work, whatever else the machine runs); the wall times are in
+    the summary.
     """
     pytest.importorskip("planner.planning.pipeline")
     res = mbm.run(PROBLEMS, robot=URDF, srdf=SRDF, spheres=SPHERES, out=tmp_path / "out", a_max=PANDA_A_MAX)
