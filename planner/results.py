@@ -95,7 +95,9 @@ class ReachInfo(Result):
     ``final_error`` [m] the hand's distance to the last target; ``limit_hits`` the steps
     that saturated a joint, ``limit_hit_joints`` their names; ``max_qp_excess`` [rad];
     ``theta_targets`` the configurations θ_T of eq. 5 (one per target);
-    ``switches`` [[step, target]], ``perturbations`` [[step, Δq]].
+    ``switches`` [[step, target]], ``perturbations`` [[step, Δq]]. With collision rows
+    (``collision=``) ``status`` may also be "stopped" (no step could be taken safely), and
+    ``collision`` holds the damper's record (:meth:`~planner.control.MultiReferential.reach`).
     """
 
     controller: str
@@ -133,6 +135,7 @@ class ReachInfo(Result):
     theta_targets: list
     switches: list
     perturbations: list
+    collision: dict | None = _optional()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -149,7 +152,10 @@ class OptimumInfo(Result):
     (``derivatives``, ``warm_start``, ``constraint_multipliers``, ``solves``,
     ``interval_limits``, ``joint_weight``), the hand cost (``hand_jerk``), a hand target
     (``target_error``), a feasible seed (``seed_cost``), a QP's IK end (``q_goal_from``),
-    an optimality gap's optimum (``seeded``: whether the solve from the rollout worked).
+    an optimality gap's optimum (``seeded``: whether the solve from the rollout worked),
+    via points (``via``: each one's achieved time and errors; ``via_solves``: the solves of
+    the free-time search, 1 when every time is given), the QP's ``kkt_joints`` (the joints
+    whose QP no inequality constrained: solved as its equality-constrained KKT system).
     """
 
     cost_kind: str
@@ -177,6 +183,9 @@ class OptimumInfo(Result):
     q_goal_from: str | None = _optional()
     target_error: float | None = _optional()
     seeded: bool | None = _optional()
+    via: list | None = _optional()
+    via_solves: int | None = _optional()
+    kkt_joints: int | None = _optional()
 
 
 @dataclass(frozen=True, kw_only=True)
