@@ -1,10 +1,11 @@
-"""The ``planner`` command: list, run, compare and sweep reaching problems; demo.
+"""The ``planner`` command: list, run, compare and sweep reaching problems; plan, export, view; demo.
 
     planner list
     planner run PROBLEM [--controller NAME ...] [--out DIR]
     planner compare [PROBLEM ...] [--out DIR] [--json] [--check]
     planner sweep PROBLEM [--samples N] [--seed S] [--param KEY=V1,V2,...]
                   [--workers K | --scheduler ADDRESS] [--out DIR] [--plots] [--check]
+    planner plan PROBLEM [--out DIR] [--dt S]
     planner mbm DIR --robot URDF --srdf SRDF [--spheres URDF] [--out DIR] [--workers N]
                 [--time-limit S] [--tip LINK] [--seed S] [--margin M] [--a-max A] [--j-max J]
     planner export TRAJ OUT [--rate HZ] [--tol RAD] [--joint-names A,B,...]
