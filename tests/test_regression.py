@@ -29,7 +29,7 @@ def result(name, *, full=False):
     """
     if (name, full) not in _RESULTS:
         problem = load_shipped(name)
-        fast = problem.scene is not None and not full
+        fast = problem.scene is not None and problem.task is None and not full
         _RESULTS[name, full] = pl.problems.run(problem, baseline=not fast, gaps=not fast)
     return _RESULTS[name, full]
 
@@ -57,8 +57,11 @@ def test_obstacle_problem_with_its_optimum_and_gaps(name):
 
     A row without one (in contact, or its optimum not found) is listed with the reason.
     """
-    if load_shipped(name).scene is None:
-        pytest.skip("no [scene]: test_shipped_problem_meets_its_expectations runs it in full")
+    problem = load_shipped(name)
+    if problem.scene is None or problem.task is not None:
+        pytest.skip(
+            "not a reach among obstacles: test_shipped_problem_meets_its_expectations runs it in full"
+        )
     res = result(name, full=True)
     assert res.failures == [], "\n".join(res.failures)
     assert "optimal" in res.rows or "optimal" in res.skipped
