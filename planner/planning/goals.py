@@ -3,9 +3,11 @@
 * a configuration q_g (n,): refused (:class:`~planner.errors.InfeasibleProblem`) outside the
   joint limits or in collision on the exact model;
 * a hand pose T (4, 4): where the arm has a closed-form IK (:func:`planner.ik.analytic`: ARMAR-,
-  Panda- or SRS-like), its redundancy parameter is sampled over every feasible interval of
-  every branch (``solve_all(T, per_interval=...)``: evenly spaced, both ends included, all
-  within the limits and reproducing T); else the numeric IK (:func:`planner.ik.solve_numeric`)
+  Panda- or SRS-like), the free solution nearest to the start
+  (``nearest(T, start, collision=model)``: :func:`planner.ik.collision_free.nearest`), then
+  its redundancy parameter sampled over every feasible interval of every branch
+  (``solve_all(T, per_interval=...)``: evenly spaced, both ends included, all within the
+  limits and reproducing T); else the numeric IK (:func:`planner.ik.solve_numeric`)
   from the start and from ``numeric_starts`` random in-limit configurations (seeded), distinct
   solutions kept. Of these, the configurations the exact model calls free are kept, nearest to
   the start first (Euclidean in the joints), at most ``count``; none →
@@ -42,18 +44,26 @@ def check_endpoint(model, q: np.ndarray, what: str) -> None:
 
 
 def _ik_candidates(
-    arm, T: np.ndarray, start: np.ndarray, *, per_interval: int, numeric_starts: int, seed: int
+    model, T: np.ndarray, start: np.ndarray, *, per_interval: int, numeric_starts: int, seed: int
 ):
     """IK solutions (m, n) of pose T and which solver gave them ("closed-form" or "numeric")."""
-    from planner.ik import solve_numeric
+    from planner.ik import ArmarIK, PandaIK, SrsIK, solve_numeric
     from planner.ik.analytic import closed_form_of
 
+    arm = model.arm
     solver = closed_form_of(arm)
     if solver is not None:
         try:
-            return np.asarray(solver.solve_all(T, per_interval=per_interval), dtype=float), "closed-form"
+            spread = np.asarray(solver.solve_all(T, per_interval=per_interval), dtype=float)
         except Unreachable:
             return np.zeros((0, arm.n)), "closed-form"
+        if solver.arm is not arm or not isinstance(solver, (ArmarIK, PandaIK, SrsIK)):
+            return spread, "closed-form"  # NearIK, or a recognized ARMAR in another frame
+        try:
+            free = np.asarray(solver.nearest(T, start, collision=model), dtype=float)
+        except Unreachable:  # no free sample on its grid: the spread's samples only
+            return spread, "closed-form"
+        return np.vstack([free[None, :], spread]), "closed-form"
     rng = np.random.default_rng(seed)
     starts = [start] + [rng.uniform(arm.lower, arm.upper) for _ in range(numeric_starts)]
     found: list[np.ndarray] = []
@@ -101,7 +111,7 @@ def goal_configurations(
             f"goal: expected a configuration ({arm.n},) or a hand pose (4, 4), got shape {goal.shape}"
         )
     Q, source = _ik_candidates(
-        arm, goal, start, per_interval=per_interval, numeric_starts=numeric_starts, seed=seed
+        model, goal, start, per_interval=per_interval, numeric_starts=numeric_starts, seed=seed
     )
     if Q.shape[0] == 0:
         raise Unreachable(

@@ -295,14 +295,24 @@ class ArmarIK:
         t = fam.theta1
         return Scan(np.array([t]), q[None], np.ones((1, 2), dtype=bool), ([(t, t)], [(t, t)]), family=fam)
 
-    def intervals(self, T, *, branch: int | None = None) -> list[tuple[float, float]]:
+    def intervals(
+        self, T, *, branch: int | None = None, collision=None, **options
+    ) -> list[tuple[float, float]]:
         """Feasible θ1 intervals [(lo, hi), ...] (rad, sorted) under all seven limits.
 
         ``branch`` = +1 or −1 gives the intervals of that branch σ only; the default is
         their union (θ1 values with at least one solution). An empty list means the
         pose is unreachable within the limits. Method: :mod:`planner.ik.armar.intervals`
         (closed forms for reach, θ4 and θ2, scan + multi-section for θ3, θ5, θ6, θ7).
+
+        With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), only the
+        parameters whose solution is also collision-free on the exact model (clearance ≥ its
+        margin): :func:`planner.ik.collision_free.intervals` (``options`` go to it).
         """
+        if collision is not None:
+            from planner.ik.collision_free import intervals
+
+            return intervals(self, T, collision, branch=branch, **options)
         sc = self.scan(T)
         if branch is None:
             return sc.intervals()
@@ -310,12 +320,20 @@ class ArmarIK:
             raise InvalidInput(f"branch must be +1 or -1 (or None for both), got {branch!r}")
         return list(sc.branch_intervals[0 if branch == 1 else 1])
 
-    def solve_all(self, T, *, per_interval: int = 9) -> np.ndarray:
+    def solve_all(self, T, *, per_interval: int = 9, collision=None) -> np.ndarray:
         """Feasible solutions spread over every interval of both branches: (m, 7).
 
         ``per_interval`` evenly spaced θ1 per interval and branch, both ends included.
         Raises :class:`Unreachable` when the pose has no solution within the limits.
+
+        With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), the
+        same over the collision-free intervals, every row checked on the exact model
+        (:func:`planner.ik.collision_free.solve_all`).
         """
+        if collision is not None:
+            from planner.ik.collision_free import solve_all
+
+            return solve_all(self, T, collision, per_interval=per_interval)
         per = check_count(per_interval, "per_interval", min=1, cap=MAX_SAMPLES)
         T = self._pose(T)
         sc = self.scan(T)
@@ -339,7 +357,7 @@ class ArmarIK:
             )
         return self._verified(T, sols, "solve_all")
 
-    def nearest(self, T, q_ref, *, weights=None, margin: float = 0.0) -> np.ndarray:
+    def nearest(self, T, q_ref, *, weights=None, margin: float = 0.0, collision=None) -> np.ndarray:
         """Return the feasible solution nearest to q_ref, shape (7,).
 
         argmin Σ_j w_j (q_j − q_ref,j)² (eq. 5 of Hersch & Billard for w = 1).
@@ -362,7 +380,16 @@ class ArmarIK:
         ``margin`` [rad] ≥ 0 keeps every joint at least that far inside its limits: the
         same search with every range shrunk by ``margin`` at both ends; when no solution
         keeps that margin, the nearest within the full limits is returned.
+
+        With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), the
+        nearest solution that is also collision-free on the exact model
+        (:func:`planner.ik.collision_free.nearest`): this one when it is free.
         """
+        if collision is not None:
+            from planner.ik.collision_free import nearest
+
+            extra = {"margin": margin} if margin else {}
+            return nearest(self, T, q_ref, collision, weights=weights, **extra)
         T = self._pose(T)
         q_ref = self.arm.check_q(q_ref, "q_ref")
         wts = np.ones(7) if weights is None else as_vector(weights, 7, "weights")
@@ -561,8 +588,19 @@ class ArmarIK:
         q_ref[:4] = self.humanlike_posture(T).q_model
         return self.nearest(T, q_ref, weights=HUMANLIKE_WEIGHTS, margin=margin)
 
-    def follow(self, Ts, *, q0=None, humanlike: bool = True, pull: float = 0.1, dt: float = 0.01):
-        """Joint trajectory for hand poses Ts (N, 4, 4): see :func:`planner.ik.armar.follow.follow`."""
+    def follow(
+        self, Ts, *, q0=None, humanlike: bool = True, pull: float = 0.1, dt: float = 0.01, collision=None
+    ):
+        """Joint trajectory for hand poses Ts (N, 4, 4): see :func:`planner.ik.armar.follow.follow`.
+
+        With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), every
+        sample that collides becomes the free solution nearest to the previous one and the path
+        is followed again from there (:func:`planner.ik.collision_free.follow`).
+        """
+        if collision is not None:
+            from planner.ik.collision_free import follow as free_follow
+
+            return free_follow(self, Ts, collision, q0=q0, dt=dt, humanlike=humanlike, pull=pull)
         return follow(self, Ts, q0=q0, humanlike=humanlike, pull=pull, dt=dt)
 
     # -- verification ---------------------------------------------------------------

@@ -203,13 +203,23 @@ class PandaIK:
         R7, P7 = flange(self.params, T)
         return scan(self.params, R7, P7).branch_intervals
 
-    def intervals(self, T, *, branch: int | None = None) -> list[tuple[float, float]]:
+    def intervals(
+        self, T, *, branch: int | None = None, collision=None, **options
+    ) -> list[tuple[float, float]]:
         """Feasible q7 intervals [(lo, hi), ...] (rad, sorted) under all seven limits.
 
         ``branch`` ∈ 0…7 gives that branch's intervals; the default is their union. An
         empty list means the pose has no solution within the limits; (a, a) is an
         isolated feasible q7.
+
+        With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), only the
+        parameters whose solution is also collision-free on the exact model (clearance ≥ its
+        margin): :func:`planner.ik.collision_free.intervals` (``options`` go to it).
         """
+        if collision is not None:
+            from planner.ik.collision_free import intervals
+
+            return intervals(self, T, collision, branch=branch, **options)
         integer = isinstance(branch, (int, np.integer)) and not isinstance(branch, bool)
         if branch is not None and not (integer and 0 <= int(branch) < N_BRANCHES):
             raise InvalidInput(f"branch must be an integer in 0…7 (or None for all), got {branch!r}")
@@ -222,12 +232,20 @@ class PandaIK:
             return merge_intervals([iv for ivs in per for iv in ivs])
         return list(per[int(branch)])
 
-    def solve_all(self, T, *, per_interval: int = 9) -> np.ndarray:
+    def solve_all(self, T, *, per_interval: int = 9, collision=None) -> np.ndarray:
         """Feasible solutions spread over every interval of every branch: (m, 7).
 
         ``per_interval`` evenly spaced q7 per interval and branch, both ends included.
         Raises :class:`Unreachable` when the pose has no solution within the limits.
+
+        With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), the
+        same over the collision-free intervals, every row checked on the exact model
+        (:func:`planner.ik.collision_free.solve_all`).
         """
+        if collision is not None:
+            from planner.ik.collision_free import solve_all
+
+            return solve_all(self, T, collision, per_interval=per_interval)
         if isinstance(per_interval, bool) or not isinstance(per_interval, (int, np.integer)):
             raise InvalidInput(f"per_interval must be an integer ≥ 1, got {per_interval!r}")
         if per_interval < 1:
@@ -246,7 +264,7 @@ class PandaIK:
         Q = self._split(np.clip(np.concatenate(out), self.lower, self.upper), None, T)
         return self._verified(T, Q, "solve_all")
 
-    def nearest(self, T, q_ref, *, weights=None, margin: float = 0.0) -> np.ndarray:
+    def nearest(self, T, q_ref, *, weights=None, margin: float = 0.0, collision=None) -> np.ndarray:
         """Return the feasible solution (7,) nearest to q_ref.
 
         It is argmin Σ w_j (q_j − q_ref,j)², global over every branch and interval.
@@ -262,7 +280,16 @@ class PandaIK:
         ``margin`` [rad] ≥ 0 keeps every joint at least that far inside its limits: the
         same search with every range shrunk by ``margin`` at both ends; when no solution
         keeps that margin, the nearest within the full limits is returned.
+
+        With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), the
+        nearest solution that is also collision-free on the exact model
+        (:func:`planner.ik.collision_free.nearest`): this one when it is free.
         """
+        if collision is not None:
+            from planner.ik.collision_free import nearest
+
+            extra = {"margin": margin} if margin else {}
+            return nearest(self, T, q_ref, collision, weights=weights, **extra)
         c = self._c
         if c is not None and weights is None and margin == 0.0 and _plain(T, (4, 4)) and _plain(q_ref, (7,)):
             # one call: C tests T and q_ref as as_pose and check_q do (else they run and say why)
@@ -475,8 +502,17 @@ class PandaIK:
         q = np.where(np.isfinite(val)[:, None], q, np.nan)
         return t, q
 
-    def follow(self, Ts, *, q0=None, dt: float = 0.01):
-        """Joint trajectory for hand poses Ts (N, 4, 4): see :func:`planner.ik.panda.follow.follow`."""
+    def follow(self, Ts, *, q0=None, dt: float = 0.01, collision=None):
+        """Joint trajectory for hand poses Ts (N, 4, 4): see :func:`planner.ik.panda.follow.follow`.
+
+        With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), every
+        sample that collides becomes the free solution nearest to the previous one and the path
+        is followed again from there (:func:`planner.ik.collision_free.follow`).
+        """
+        if collision is not None:
+            from planner.ik.collision_free import follow as free_follow
+
+            return free_follow(self, Ts, collision, q0=q0, dt=dt)
         from planner.ik.panda.follow import follow
 
         return follow(self, Ts, q0=q0, dt=dt)

@@ -235,12 +235,22 @@ class SrsIK:
         pts, at, cells, _ = feasible_cells(self.form, ps, self.lower, self.upper)
         return assemble(pts, at, cells)
 
-    def intervals(self, T, *, branch: int | None = None) -> list[tuple[float, float]]:
+    def intervals(
+        self, T, *, branch: int | None = None, collision=None, **options
+    ) -> list[tuple[float, float]]:
         """Feasible arm angles [(lo, hi), ...] (rad, sorted, within [−π, π]) under all limits.
 
         ``branch`` = 0…7 gives that branch's intervals only; the default is their union
         (ψ with at least one solution). An empty list: unreachable within the limits.
+
+        With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), only the
+        parameters whose solution is also collision-free on the exact model (clearance ≥ its
+        margin): :func:`planner.ik.collision_free.intervals` (``options`` go to it).
         """
+        if collision is not None:
+            from planner.ik.collision_free import intervals
+
+            return intervals(self, T, collision, branch=branch, **options)
         per = self.branch_intervals(T)
         if branch is None:
             return merge_intervals([iv for ivs in per for iv in ivs])
@@ -248,12 +258,20 @@ class SrsIK:
             raise InvalidInput(f"branch must be an index 0..7 of SrsIK.branches (or None), got {branch!r}")
         return list(per[int(branch)])
 
-    def solve_all(self, T, *, per_interval: int = 9) -> np.ndarray:
+    def solve_all(self, T, *, per_interval: int = 9, collision=None) -> np.ndarray:
         """Feasible solutions spread over every interval of every branch: (m, 7).
 
         ``per_interval`` evenly spaced ψ per interval and branch, both ends included.
         Raises :class:`Unreachable` when the pose has no solution within the limits.
+
+        With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), the
+        same over the collision-free intervals, every row checked on the exact model
+        (:func:`planner.ik.collision_free.solve_all`).
         """
+        if collision is not None:
+            from planner.ik.collision_free import solve_all
+
+            return solve_all(self, T, collision, per_interval=per_interval)
         if isinstance(per_interval, bool) or int(per_interval) < 1:
             raise InvalidInput(f"per_interval must be ≥ 1, got {per_interval!r}")
         T = self._pose(T)
@@ -282,7 +300,7 @@ class SrsIK:
         return sols
 
     # -- choices in the redundancy ---------------------------------------------------
-    def nearest(self, T, q_ref, *, weights=None) -> np.ndarray:
+    def nearest(self, T, q_ref, *, weights=None, collision=None) -> np.ndarray:
         """Return the solution (7,) nearest to q_ref.
 
         The solution minimizes Σ_j w_j (θ_j − q_ref_j)² over every
@@ -294,7 +312,15 @@ class SrsIK:
         every local minimum, bracketed by its neighbours, the interval ends, and where the
         axes align (θ2 or θ6 = 0) the nearest member of the family θ1 + θ3 (θ5 + θ7) fixed,
         in closed form. Raises :class:`Unreachable` when the pose has no solution within the limits.
+
+        With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), the
+        nearest solution that is also collision-free on the exact model
+        (:func:`planner.ik.collision_free.nearest`): this one when it is free.
         """
+        if collision is not None:
+            from planner.ik.collision_free import nearest
+
+            return nearest(self, T, q_ref, collision, weights=weights)
         T = self._pose(T)
         ref = self.arm.check_q(q_ref, "q_ref")
         w = np.ones(7) if weights is None else as_vector(weights, 7, "weights")
@@ -446,7 +472,7 @@ class SrsIK:
                 return fixed[0], int(b), float(psi)
         raise SolverError(_NO_CANDIDATE)
 
-    def follow(self, Ts, *, q0=None, dt: float = 0.01) -> Trajectory:
+    def follow(self, Ts, *, q0=None, dt: float = 0.01, collision=None) -> Trajectory:
         """Joint trajectory (N, 7) following hand poses Ts (N, 4, 4), exact at every sample.
 
         Sample 0 is the solution nearest to q0 (default: mid-range). Sample i is the
@@ -457,7 +483,15 @@ class SrsIK:
         that still moves by more than r is a jump, recorded in ``info["jumps"]``
         (index, joint step [rad]). ``extras["psi"]`` and ``extras["branch"]`` (N, 1) give
         every sample's arm angle and branch. Raises :class:`Unreachable` (with ``index``).
+
+        With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), every
+        sample that collides becomes the free solution nearest to the previous one and the path
+        is followed again from there (:func:`planner.ik.collision_free.follow`).
         """
+        if collision is not None:
+            from planner.ik.collision_free import follow as free_follow
+
+            return free_follow(self, Ts, collision, q0=q0, dt=dt)
         from planner.ik.tracking import _exp_rotation, _log_rotation, _own_step
 
         Ts = as_matrix(Ts, (-1, 4, 4), "Ts")

@@ -1,0 +1,321 @@
+"""How far a closed-form branch moves in joint space along its redundancy parameter: a proved bound.
+
+A closed form (:class:`~planner.ik.ArmarIK`, :class:`~planner.ik.PandaIK`,
+:class:`~planner.ik.SrsIK`) gives, for a hand pose T, branches q(t) of solutions along a scalar
+redundancy parameter t (θ1, q7, the arm angle ψ). On a branch the pose is fixed and t(q) = t, so
+
+    J(q) q' = 0,   c(q)ᵀ q' = 1      (q' = dq/dt)
+
+with J the arm's 6 × 7 Jacobian and c the parameter's gradient on the self-motion: the unit
+vector of joint k when t is joint k (θ1: k = 1, q7: k = 7), and for the arm angle
+c = (uᵀω₁(q), uᵀω₂(q), uᵀω₃(q), 0, 0, 0, 0), u the unit shoulder–wrist axis and ω_j the world
+axes of the shoulder joints (the shoulder turns about u at the rate ψ'). Stacking,
+
+    G(q) q' = e₇,   G = [J_lin / L; J_ang; cᵀ]   (7 × 7),
+
+with the linear rows of J taken at a point p fixed to the last link (joint 7's origin; any such
+point gives the same null space) and scaled by a length L [m].
+
+**The bound (a proof).** Let L_G bound the Lipschitz constant of G: ‖G(q) − G(q̄)‖₂ ≤
+L_G ‖q − q̄‖₂ (:func:`lipschitz`). Take a sample q̄ = q(a) with σ̄ = σ_min(G(q̄)) and speed
+v̄ = G(q̄)⁻¹e₇, and r < σ̄ / L_G. In the ball ‖q − q̄‖ ≤ r, σ_min(G(q)) ≥ σ̄ − L_G r (Weyl), and
+v(q) − v̄ = G(q)⁻¹ (G(q̄) − G(q)) v̄ gives
+
+    ‖v(q)‖ ≤ S(r) = ‖v̄‖ σ̄ / (σ̄ − L_G r).
+
+If h S(r) ≤ r, the branch stays in the ball for |t − a| ≤ h: otherwise let t* be the first
+parameter at which ‖q(t*) − q̄‖ = r; the speed is ≤ S(r) before it, so r ≤ |t* − a| S(r) < h S(r)
+≤ r, a contradiction. The least r with r (σ̄ − L_G r) ≥ h ‖v̄‖ σ̄ is
+
+    r(h) = (σ̄ − √(σ̄² − 4 L_G h ‖v̄‖ σ̄)) / (2 L_G),   real for h ≤ h_max = σ̄ / (4 L_G ‖v̄‖).
+
+So every configuration of the branch over [a − h, a + h] is within r(h) of q̄ (:func:`radius`),
+provided the branch is continuous there (it is the closed form's continuous solution of the
+equations above: G is invertible on the ball, and the implicit-function theorem makes the
+branch the C¹ solution of G q' = e₇). :func:`tube` checks that consecutive samples are within the
+bound (a jump of the closed form's branch shows as a violation and is left out).
+
+**L_G.** Column i of [J_lin/L; J_ang] is ξ_i = (u_i × (p − o_i) / L, u_i) (revolute joints).
+Along a unit direction d: a joint k ≤ i turns column i rigidly, ∂ξ_i = (ω × a_i, ω × u_i) with
+‖ω‖ ≤ Σ_{k≤i} |d_k| ≤ √i; a joint k > i moves p only, by ‖Σ_{k>i} d_k u_k × (p − o_k)‖ ≤
+√(Σ_{k>i} ρ_k²). Here ρ_i ≥ dist(p, axis i) for every q: the sum of the joint placements'
+offsets from joint i + 1 to joint 7. So ‖∂ξ_i[d]‖² ≤ (√i ρ_i / L + √(Σ_{k>i} ρ_k²) / L)² + i, and
+L_G² = Σ_i of that + L_c² (L_c: the row c's constant, 0 for a joint, √3 for the arm angle). The
+Frobenius norm bounds the spectral one.
+
+What is proved and what is not: the bound is exact arithmetic up to the stated rounding
+allowances (σ̄ is reduced by 10⁻¹², r grown by 10⁻¹²); it needs a revolute arm and the branch's
+continuity between samples (checked as above, not proved); for an SRS arm that is SRS only to
+rounding (:attr:`SrsParams.misfit` > 0) the arm-angle row is that of the ideal arm.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.errors import InvalidInput
+
+__all__ = ["SelfMotion", "Tube", "lipschitz", "radius", "tube"]
+
+#: Length scale L [m] of the linear rows of G (the arms here reach about a metre).
+SCALE = 1.0
+#: Rounding allowances of the bound: σ̄ is reduced, r is grown, by this much.
+_ROUND = 1e-12
+#: Up to this many configurations the Jacobians come from Pinocchio one by one.
+_FEW = 8
+
+
+def _offsets(arm) -> np.ndarray:
+    """|t_j| (n,): the length of each joint placement's translation [m]."""
+    return np.array([float(np.linalg.norm(j.placement[:3, 3])) for j in arm.joints])
+
+
+def lipschitz(arm, *, row_constant: float = 0.0, scale: float = SCALE) -> float:
+    """Return L_G, a Lipschitz constant of G(q) = [J_lin/L; J_ang; cᵀ] in ‖·‖₂ (module notes).
+
+    ``row_constant`` is the constant of the row c (0 for a joint parameter, √3 for the arm
+    angle); ``scale`` is L [m]. The point p of the linear rows is joint n's origin.
+    """
+    if not all(j.revolute for j in arm.joints):
+        raise InvalidInput(f"{arm!r}: the self-motion bound needs revolute joints only")
+    off = _offsets(arm)
+    n = arm.n
+    rho = np.array([off[i + 1 :].sum() for i in range(n)])  # dist(p, axis i) ≤ Σ_{m>i} |t_m|
+    total = row_constant**2
+    for i in range(n):
+        omega = math.sqrt(i + 1)
+        moved = math.sqrt(float(np.sum(rho[i + 1 :] ** 2)))
+        total += (omega * rho[i] / scale + moved / scale) ** 2 + omega**2
+    return math.sqrt(total) * (1.0 + _ROUND)
+
+
+def jacobians(arm, Q: np.ndarray) -> np.ndarray:
+    """World-aligned Jacobians (N, 6, n) of joint n's origin at configurations Q (N, n).
+
+    Rows: linear velocity of the point [m/rad], then angular velocity; columns
+    (u_j × (p − o_j), u_j) for revolute joints. Pinocchio's joint Jacobian for a few rows, a
+    vectorized product of the placements for many.
+    """
+    N, n = Q.shape
+    if N <= _FEW:
+        import pinocchio as pin
+
+        model, data = arm._model, arm.data
+        out = np.empty((N, 6, n))
+        for k in range(N):
+            pin.computeJointJacobians(model, data, Q[k])
+            out[k] = pin.getJointJacobian(model, data, n, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return out
+    R = np.broadcast_to(np.eye(3), (N, 3, 3)).copy()
+    o = np.zeros((N, 3))
+    axes, origins = np.empty((N, n, 3)), np.empty((N, n, 3))
+    for j, joint in enumerate(arm.joints):
+        o = o + R @ joint.placement[:3, 3]
+        R = R @ joint.placement[:3, :3]
+        u = joint.axis
+        axes[:, j], origins[:, j] = R @ u, o
+        K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+        c, s = np.cos(Q[:, j])[:, None, None], np.sin(Q[:, j])[:, None, None]
+        R = R @ (np.eye(3) + s * K + (1.0 - c) * (K @ K))
+    J = np.empty((N, 6, n))
+    J[:, :3] = np.swapaxes(np.cross(axes, o[:, None, :] - origins), 1, 2)
+    J[:, 3:] = np.swapaxes(axes, 1, 2)
+    return J
+
+
+@dataclass(frozen=True)
+class SelfMotion:
+    """The speed bound of one solver's branches: L_G and the row c.
+
+    Attributes
+    ----------
+    arm : Arm
+        A 7-joint revolute arm.
+    joint : int or None
+        The parameter's joint index (0-based) when t is a joint angle, else None.
+    axis : ndarray (3,) or None
+        The unit shoulder–wrist axis u when t is the arm angle (then ``joint`` is None).
+    lipschitz : float
+        L_G of :func:`lipschitz`.
+    """
+
+    arm: object
+    joint: int | None
+    axis: np.ndarray | None
+    lipschitz: float
+
+    @classmethod
+    def of_joint(cls, arm, joint: int) -> SelfMotion:
+        """Return the bound for the parameter joint ``joint`` (0-based) itself."""
+        return cls(arm, int(joint), None, lipschitz(arm))
+
+    @classmethod
+    def of_arm_angle(cls, arm, axis: np.ndarray) -> SelfMotion:
+        """Return the bound for the arm angle about the unit shoulder–wrist ``axis`` (3,)."""
+        u = np.asarray(axis, dtype=float)
+        return cls(arm, None, u / np.linalg.norm(u), lipschitz(arm, row_constant=math.sqrt(3.0)))
+
+    def speeds(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return σ̄ (N,) = σ_min(G(q)) less the rounding allowance, and v̄ (N, 7) = G⁻¹e₇.
+
+        At configurations Q (N, 7) of a branch. σ̄ ≤ 0 where G is singular (v̄ then NaN).
+        """
+        N = Q.shape[0]
+        G = np.zeros((N, 7, 7))
+        J = jacobians(self.arm, Q)
+        G[:, :3] = J[:, :3] / SCALE
+        G[:, 3:6] = J[:, 3:]
+        if self.joint is not None:
+            G[:, 6, self.joint] = 1.0
+        elif self.axis is not None:
+            G[:, 6, :3] = np.einsum("k,nkj->nj", self.axis, J[:, 3:, :3])
+        sigma = np.linalg.svd(G, compute_uv=False)[:, -1]
+        sigma = sigma - _ROUND * (1.0 + np.linalg.norm(G, axis=(1, 2)))
+        v = np.full((N, 7), np.nan)
+        good = sigma > 0
+        if good.any():
+            e = np.zeros((int(good.sum()), 7, 1))
+            e[:, 6] = 1.0
+            v[good] = np.linalg.solve(G[good], e)[..., 0]
+        return sigma, v
+
+
+def step_limit(sigma, speed, lip: float):
+    """Return h_max = σ̄ / (4 L_G ‖v̄‖): the widest half-cell the bound certifies about a sample."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(sigma > 0, sigma / (4.0 * lip * speed), 0.0)
+
+
+def radius(h, sigma, speed, lip: float):
+    """Return r(h) [rad] (module notes): the ball about the sample that holds the branch for |t − a| ≤ h.
+
+    ``h`` ≤ h_max (:func:`step_limit`); NaN beyond.
+    """
+    with np.errstate(invalid="ignore"):
+        disc = sigma * sigma - 4.0 * lip * h * speed * sigma
+        r = (sigma - np.sqrt(disc)) / (2.0 * lip)
+        # the root's cancellation for small h: the same root as 2 h‖v‖σ / (σ + √disc)
+        r = np.minimum(r, 2.0 * h * speed * sigma / (sigma + np.sqrt(disc)))
+    return r * (1.0 + _ROUND) + _ROUND
+
+
+@dataclass(frozen=True)
+class Tube:
+    """Cells [t_k, t_{k+1}] of one branch interval, each within a ball about a configuration.
+
+    Attributes
+    ----------
+    t : ndarray (m + 1,)
+        The cell ends [rad], increasing.
+    center : ndarray (m, 7)
+        Each cell's ball centre: the branch at one of its ends [rad].
+    at : ndarray (m,) of int
+        Which end the centre is: 0 (t_k) or 1 (t_{k+1}).
+    radius : ndarray (m,)
+        The ball radius [rad]: ‖q(t) − center_k‖₂ ≤ radius_k on the whole cell; NaN where the
+        cell is not proved (a singular stretch, or a jump of the branch).
+    q : ndarray (m + 1, 7)
+        The branch at the cell ends (NaN where it is not found).
+    """
+
+    t: np.ndarray
+    center: np.ndarray
+    at: np.ndarray
+    radius: np.ndarray
+    q: np.ndarray
+
+    @property
+    def proved(self) -> np.ndarray:
+        """(m,) bool: the cells whose ball is proved."""
+        return np.isfinite(self.radius)
+
+
+def _cell_bounds(ta, tb, qa, qb, sa, va, sb, vb, lip):
+    """Per cell: (ok, at, radius) from the better end, with the samples' consistency check."""
+    h = tb - ta
+    out_r = np.full(h.shape, np.nan)
+    out_at = np.zeros(h.shape, dtype=np.int64)
+    gap = np.linalg.norm(qb - qa, axis=1)
+    for end, (s, v) in enumerate(((sa, va), (sb, vb))):
+        speed = np.linalg.norm(v, axis=1)
+        fits = np.isfinite(speed) & (h <= step_limit(s, speed, lip))
+        r = np.where(fits, radius(np.where(fits, h, 0.0), s, speed, lip), np.nan)
+        better = fits & (gap <= r) & ~(np.isfinite(out_r) & (out_r <= r))
+        out_r = np.where(better, r, out_r)
+        out_at = np.where(better, end, out_at)
+    return np.isfinite(out_r), out_at, out_r
+
+
+def tube(
+    evaluate, motion: SelfMotion, lo: float, hi: float, *, max_step: float, min_step: float, max_cells: int
+) -> Tube:
+    """Cover [lo, hi] by cells whose branch configurations are proved within a ball (module notes).
+
+    ``evaluate(t (m,)) -> Q (m, 7)`` gives the branch (NaN rows where it has none). Cells start
+    no wider than ``max_step`` and are halved (in vectorized rounds) until the bound certifies
+    them from one end and the other end's sample lies in that ball; a cell that would need to be
+    narrower than ``min_step`` is left unproved (radius NaN), as are all cells beyond
+    ``max_cells``.
+    """
+    m0 = max(1, math.ceil((hi - lo) / max_step)) if hi > lo else 1
+    t = np.linspace(lo, hi, m0 + 1)
+    Q = evaluate(t)
+    S, V = _speeds(motion, Q)
+    cells = [(i, i + 1) for i in range(m0)]  # indices into the point arrays
+    pts_t, pts_q, pts_s, pts_v = list(t), list(Q), list(S), list(V)
+    done: list[tuple[int, int, int, float]] = []  # (a, b, at, radius)
+    while cells:
+        a = np.array([c[0] for c in cells])
+        b = np.array([c[1] for c in cells])
+        T_ = np.array(pts_t)
+        Qa, Qb = np.array(pts_q)[a], np.array(pts_q)[b]
+        Sa, Sb = np.array(pts_s)[a], np.array(pts_s)[b]
+        Va, Vb = np.array(pts_v)[a], np.array(pts_v)[b]
+        ok, at, r = _cell_bounds(T_[a], T_[b], Qa, Qb, Sa, Va, Sb, Vb, motion.lipschitz)
+        split: list[tuple[int, int]] = []
+        for k, (ia, ib) in enumerate(cells):
+            if ok[k]:
+                done.append((ia, ib, int(at[k]), float(r[k])))
+            elif T_[ib] - T_[ia] < 2.0 * min_step or len(done) + len(split) >= max_cells:
+                done.append((ia, ib, 0, math.nan))
+            else:
+                split.append((ia, ib))
+        if not split:
+            break
+        mid = np.array([0.5 * (pts_t[ia] + pts_t[ib]) for ia, ib in split])
+        Qm = evaluate(mid)
+        Sm, Vm = _speeds(motion, Qm)
+        cells = []
+        for k, (ia, ib) in enumerate(split):
+            im = len(pts_t)
+            pts_t.append(float(mid[k]))
+            pts_q.append(Qm[k])
+            pts_s.append(Sm[k])
+            pts_v.append(Vm[k])
+            cells += [(ia, im), (im, ib)]
+    done.sort(key=lambda c: pts_t[c[0]])
+    T_ = np.array(pts_t)
+    Qp = np.array(pts_q)
+    ends = np.array([T_[c[0]] for c in done] + [T_[done[-1][1]]])
+    q_ends = np.vstack([Qp[[c[0] for c in done]], Qp[done[-1][1]][None]])
+    centers = np.array([Qp[c[1] if c[2] else c[0]] for c in done])
+    return Tube(
+        ends,
+        centers,
+        np.array([c[2] for c in done], dtype=np.int64),
+        np.array([c[3] for c in done]),
+        q_ends,
+    )
+
+
+def _speeds(motion: SelfMotion, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """σ̄, v̄ of :meth:`SelfMotion.speeds` at the rows of Q that exist (σ̄ = 0, v̄ NaN elsewhere)."""
+    S = np.zeros(Q.shape[0])
+    V = np.full(Q.shape, np.nan)
+    fin = np.isfinite(Q).all(axis=1)
+    if fin.any():
+        S[fin], V[fin] = motion.speeds(Q[fin])
+    return S, V
