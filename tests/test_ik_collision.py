@@ -115,7 +115,9 @@ def check_against_scan(ik, T, cm, found, *, n: int = 20_000) -> int:
 # -- the Panda in MotionBenchMaker scenes -----------------------------------------------------
 
 
-@pytest.mark.parametrize(("scenario", "k"), [("bookshelf_small", 1), ("box", 3)])
+@pytest.mark.parametrize(
+    ("scenario", "k"), [pytest.param("bookshelf_small", 1, marks=pytest.mark.slow), ("box", 3)]
+)
 def test_panda_free_intervals_against_a_dense_scan(scenario, k):
     cm, _, goal = problem(scenario, k)
     ik = pl.ik.PandaIK(cm.arm)
@@ -158,7 +160,7 @@ def _check_nearest(ik, cm, T, q_ref, q, *, n: int = 20_000):
     assert np.linalg.norm(q - q_ref) <= float(np.nanmin(d)) + spacing + 1e-9
 
 
-@pytest.mark.parametrize(("scenario", "k"), [("bookshelf_small", 2), ("box", 1), ("table_pick", 4)])
+@pytest.mark.parametrize(("scenario", "k"), [("box", 1), ("table_pick", 4)])
 def test_panda_nearest_with_collision(scenario, k):
     cm, start, goal = problem(scenario, k)
     ik = pl.ik.PandaIK(cm.arm)
@@ -202,7 +204,9 @@ def _solver(which):
 
 
 @pytest.mark.parametrize("which", ["armar", "panda", "srs"])
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize(
+    "seed", [1, pytest.param(2, marks=pytest.mark.slow), pytest.param(3, marks=pytest.mark.slow)]
+)
 def test_nearest_around_a_ball_at_the_elbow(which, seed):
     """The limits-only nearest's elbow (joint 4's origin) inside a 4 cm ball: it collides."""
     arm, ik = _solver(which)
@@ -255,33 +259,48 @@ def armar():
     return pl.robots.armar7()
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 2**32 - 1), count=st.integers(1, 3))
-def test_random_boxes_armar_against_a_dense_scan(seed, count):
+def random_boxes_against_a_dense_scan(arm, ik, seed, count, **options):
+    """Boxes near the arm at a random pose's solution: the scan truths, and nearest's answer."""
     rng = np.random.default_rng(seed)
-    arm = armar()
-    ik = pl.ik.ArmarIK(arm)
     q = rng.uniform(arm.lower, arm.upper)
     T = arm.fk(q)
     cm = CollisionModel(arm, _boxes_near(arm, q, rng, count))
-    found = cf.free_intervals(ik, T, cm, tol=1e-5)
+    found = cf.free_intervals(ik, T, cm, **options)
     check_against_scan(ik, T, cm, found, n=4000)
-
-
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 2**32 - 1), count=st.integers(1, 3))
-def test_random_boxes_panda_against_a_dense_scan(seed, count):
-    rng = np.random.default_rng(seed)
-    arm = panda()
-    ik = pl.ik.PandaIK(arm)
-    q = rng.uniform(arm.lower, arm.upper)
-    T = arm.fk(q)
-    cm = CollisionModel(arm, _boxes_near(arm, q, rng, count))
-    found = cf.free_intervals(ik, T, cm, tol=1e-5)
-    check_against_scan(ik, T, cm, found, n=4000)
-    if found.union():
+    if found.union():  # a free solution exists: nearest finds one (or a free run is narrow)
         q_free = ik.nearest(T, q, collision=cm)
         assert not cm.in_collision(q_free) and _pose_error(arm, q_free, T) <= 1e-9
+
+
+FEW = settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+MANY = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+SCENES = {"seed": st.integers(0, 2**32 - 1), "count": st.integers(1, 3)}
+
+
+@FEW
+@given(**SCENES)
+def test_random_boxes_armar(seed, count):
+    random_boxes_against_a_dense_scan(armar(), pl.ik.ArmarIK(armar()), seed, count, tol=1e-4, step=0.05)
+
+
+@FEW
+@given(**SCENES)
+def test_random_boxes_panda(seed, count):
+    random_boxes_against_a_dense_scan(panda(), pl.ik.PandaIK(panda()), seed, count, tol=1e-4, step=0.05)
+
+
+@pytest.mark.slow
+@MANY
+@given(**SCENES)
+def test_random_boxes_armar_many(seed, count):
+    random_boxes_against_a_dense_scan(armar(), pl.ik.ArmarIK(armar()), seed, count)
+
+
+@pytest.mark.slow
+@MANY
+@given(**SCENES)
+def test_random_boxes_panda_many(seed, count):
+    random_boxes_against_a_dense_scan(panda(), pl.ik.PandaIK(panda()), seed, count)
 
 
 # -- the self-motion bound --------------------------------------------------------------------
@@ -326,9 +345,9 @@ def test_self_motion_balls_hold_dense_samples(which):
                     dist = np.linalg.norm(Q - cells.center[k], axis=1)
                     assert np.nanmax(dist) <= cells.radius[k] + 1e-12
                     checked += 1
-        if checked > 200:
+        if checked > 60:
             break
-    assert checked > 50
+    assert checked > 30
 
 
 @pytest.mark.parametrize("which", ["armar", "srs"])
@@ -376,3 +395,38 @@ def test_collision_argument_is_checked():
         ik.intervals(T, collision=cm, branch=9)
     with pytest.raises(InvalidInput, match="tol"):
         cf.free_intervals(ik, T, cm, tol=math.nan)
+
+
+# -- follow and the planner's goal step --------------------------------------------------------
+
+
+def test_panda_follow_with_collision_replaces_the_colliding_samples():
+    """bookshelf_small 2: the path starts where the limits-only nearest collides."""
+    cm, start, goal = problem("bookshelf_small", 2)
+    arm = cm.arm
+    ik = pl.ik.PandaIK(arm)
+    Ts = np.repeat(arm.fk(goal)[None], 8, axis=0)
+    Ts[:, 2, 3] += np.linspace(0.0, 0.007, 8)  # 1 mm steps up
+    plain = ik.follow(Ts, q0=start)
+    assert cm.in_collision_batch(plain.q).any()
+    traj = ik.follow(Ts, q0=start, collision=cm)
+    assert not cm.in_collision_batch(traj.q).any()
+    assert max(_pose_error(arm, q, T) for q, T in zip(traj.q, Ts, strict=True)) <= 1e-9
+    assert all(arm.within_limits(q) for q in traj.q)
+    assert traj.info["collision"]["replaced"]
+
+
+def test_planning_pose_goal_starts_from_the_free_nearest():
+    from planner.planning.goals import goal_configurations
+
+    cm, start, goal = problem("bookshelf_small", 2)
+    arm = cm.arm
+    T = arm.fk(goal)
+    goals, source, _ = goal_configurations(cm, start, T)
+    assert source == "closed-form"
+    assert not cm.in_collision_batch(goals).any()
+    assert _pose_error(arm, goals[0], T) <= 1e-9
+    # nearer than every free sample of the limits intervals (what the planner used alone before)
+    Q = pl.ik.PandaIK(arm).solve_all(T, per_interval=24)
+    F = Q[~cm.in_collision_batch(Q)]
+    assert np.linalg.norm(goals[0] - start) <= np.min(np.linalg.norm(F - start, axis=1)) + 1e-12

@@ -74,6 +74,8 @@ EXACT_WITHIN = 0.02
 MAX_EVALUATIONS = 100_000
 #: Most tube cells per limits interval.
 MAX_CELLS = 20_000
+#: Proved free balls kept for reuse by :class:`_Clearance`.
+_BALLS = 8
 #: Bisection tolerance [rad] of :func:`nearest`'s refinement to a free boundary.
 NEAREST_TOL = 1e-6
 
@@ -198,14 +200,17 @@ class _Clearance:
         self.threshold = cm.margin + exact_within
         self.evaluations = 0
         self.max_evaluations = max_evaluations
-        self.balls: list[tuple[np.ndarray, float]] = []  # the last few proved free balls
+        self.centres = np.zeros((_BALLS, arm.n))  # the last few proved free balls (a ring)
+        self.radii = np.full(_BALLS, -math.inf)
+        self.next = 0
 
     def exhausted(self) -> bool:
         return self.evaluations >= self.max_evaluations
 
     def covered(self, c: np.ndarray, r: float) -> bool:
         """Whether the ball (c, r) lies in a ball already proved free."""
-        return any(float(np.linalg.norm(c - q)) + r <= rho for q, rho in self.balls)
+        d = self.centres - c
+        return bool(np.any(np.sqrt(np.einsum("ij,ij->i", d, d)) + r <= self.radii))
 
     def rho(self, c: np.ndarray) -> float:
         """Evaluate ρ(c) [rad]; −inf when some pair is below the margin at c."""
@@ -217,8 +222,8 @@ class _Clearance:
             return math.inf
         rho = float(np.min(low[self.moving] / self.norms[self.moving]))
         if rho > 0:
-            self.balls.append((c, rho))
-            del self.balls[:-8]
+            self.centres[self.next], self.radii[self.next] = c, rho
+            self.next = (self.next + 1) % _BALLS
         return rho
 
 
