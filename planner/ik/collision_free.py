@@ -29,12 +29,13 @@ branch where the speed bound fails, or a grazing contact whose clearance stays w
 a free window narrower than ``step`` between two colliding samples is not found.
 
 **Choices.** :func:`nearest` returns the free solution nearest to a reference: the limits-only
-nearest when it is free (then it is the optimum over the free set too); otherwise the closest
-free sample of a grid of spacing ``nearest_step`` over every branch (in order of distance,
-checked on the exact model), refined along its branch to the boundary of its free region or to
-the distance's local minimum. :func:`solve_all` spreads solutions over the free intervals;
-:func:`follow` is the solver's own ``follow`` with every sample that collides replaced by the
-free solution nearest to the previous sample, and the path continued from there.
+nearest when it is free (then it is the optimum over the free set too); otherwise the free
+samples of a grid of spacing ``NEAREST_STEP`` over every branch (checked on the exact model in
+order of distance) that can still beat the best, each refined along its branch to the boundary
+of its free region or to the distance's local minimum. :func:`solve_all` spreads solutions
+over the free intervals; :func:`follow` is the solver's own ``follow`` with every sample that
+collides replaced by the free solution nearest to the previous sample, and the path continued
+from there.
 """
 
 from __future__ import annotations
@@ -76,6 +77,8 @@ MAX_EVALUATIONS = 100_000
 MAX_CELLS = 20_000
 #: Proved free balls kept for reuse by :class:`_Clearance`.
 _BALLS = 8
+#: Points per round of :func:`nearest`'s refinement searches.
+_SECTIONS = 8
 #: Bisection tolerance [rad] of :func:`nearest`'s refinement to a free boundary.
 NEAREST_TOL = 1e-6
 
@@ -630,36 +633,46 @@ def nearest(
     w = np.ones(7) if weights is None else np.asarray(weights, dtype=float)
     inner = ik._shrunk(kw["margin"]) if kw.get("margin") else ik
     fam = _Family(inner, T)
-    grid = []
+    grid = []  # per limits interval: (branch, lo, hi, grid spacing, t)
     for b, ivs in enumerate(fam.limits):
         for lo, hi in ivs:
             k = max(1, math.ceil((hi - lo) / step))
-            grid.append((b, lo, hi, np.linspace(lo, hi, k + 1)))
+            grid.append((b, lo, hi, (hi - lo) / k, np.linspace(lo, hi, k + 1)))
     if not grid:
         raise Unreachable(ik.why_unreachable(T))
-    ts = np.unique(np.concatenate([g[3] for g in grid]))
+    ts = np.unique(np.concatenate([g[4] for g in grid]))
     Q, OK = fam.configs(ts)
-    cand = []  # (D, t, branch, lo, hi, gap): gap = the farthest grid neighbour's distance √D units
-    for b, lo, hi, t in grid:
+    dist, rows = [], []
+    cand = []  # (D, interval, m, gap): gap = the farthest grid neighbour's distance, in √D units
+    for g, (b, _, _, _, t) in enumerate(grid):
         i = np.searchsorted(ts, t)
-        step_len = np.sqrt(_distance(Q[i[1:], b], Q[i[:-1], b], w))
-        gap = np.zeros(t.size)
-        if t.size > 1:
-            gap = np.fmax(np.concatenate([step_len, [0.0]]), np.concatenate([[0.0], step_len]))
-        D = _distance(Q[i, b], q_ref, w)
-        cand += [(float(D[m]), float(t[m]), b, lo, hi, float(gap[m])) for m in range(t.size) if OK[i[m], b]]
+        D = np.where(OK[i, b], _distance(np.nan_to_num(Q[i, b]), q_ref, w), math.inf)
+        chord = np.sqrt(_distance(Q[i[1:], b], Q[i[:-1], b], w))
+        gap = np.fmax(np.concatenate([chord, [0.0]]), np.concatenate([[0.0], chord]))
+        dist.append(D)
+        rows.append(Q[i, b])
+        cand += [(float(D[m]), g, m, float(gap[m])) for m in range(t.size) if OK[i[m], b]]
     cand.sort(key=lambda c: c[0])
-    widest = max((c[5] for c in cand), default=0.0)
+    widest = max((c[3] for c in cand), default=0.0)
+    hit: dict[tuple[int, int], bool] = {}
     best, best_d = None, math.inf
     for k in range(0, len(cand), 8):
         chunk = cand[k : k + 8]
         if math.sqrt(chunk[0][0]) - 2.0 * widest > best_d:
             break  # no farther free sample's cells can hold a nearer solution
-        rows = np.array([Q[np.searchsorted(ts, c[1]), c[2]] for c in chunk])
-        for c, hit in zip(chunk, cm.in_collision_batch(rows), strict=True):
-            if hit or math.sqrt(c[0]) - 2.0 * c[5] > best_d:
+        verdicts = cm.in_collision_batch(np.array([rows[g][m] for _, g, m, _ in chunk]))
+        hit.update({(g, m): bool(v) for (_, g, m, _), v in zip(chunk, verdicts, strict=True)})
+        for D_c, g, m, gap in chunk:
+            if hit[(g, m)] or math.sqrt(D_c) - 2.0 * gap > best_d:
                 continue
-            q_c = _refine(fam, cm, c[:5], q_ref, w, step=step, tol=tol)
+            if any(
+                not hit.get((g, n), True) and dist[g][n] < D_c
+                for n in (m - 1, m + 1)
+                if 0 <= n < dist[g].size
+            ):
+                continue  # a nearer free neighbour: its refinement covers this cell
+            b, lo, hi, h, t = grid[g]
+            q_c = _refine(fam.branch(b), cm, float(t[m]), lo, hi, h, q_ref, w, tol=tol)
             d_c = math.sqrt(float(_distance(q_c, q_ref, w)))
             if d_c < best_d:
                 best, best_d = q_c, d_c
@@ -676,61 +689,53 @@ def nearest(
     return q
 
 
-def _refine(fam: _Family, cm, first, q_ref, w, *, step: float, tol: float) -> np.ndarray:
-    """Refine the first free grid sample along its branch (see :func:`nearest`)."""
-    D0, t0, b, lo, hi = first
-    evaluate = fam.branch(b)
+def _refine(evaluate, cm, t0: float, lo: float, hi: float, h: float, q_ref, w, *, tol: float) -> np.ndarray:
+    """Refine the free grid sample t0 (spacing h on [lo, hi]) along its branch (see :func:`nearest`).
 
-    def at(t: float):
-        q = evaluate(np.array([t]))[0]
-        if not np.all(np.isfinite(q)):
-            return None, math.inf
-        return q, float(_distance(q, q_ref, w))
+    Both searches evaluate ``_SECTIONS`` points of their bracket at once: towards a nearer
+    neighbour that collides, the first colliding point from the free side bounds the new
+    bracket; at a local minimum of D on the grid, the bracket shrinks to the least point's
+    neighbours (D unimodal there).
+    """
 
-    def free(q) -> bool:
-        return q is not None and not cm.in_collision(q)
+    def at(t: np.ndarray):
+        Q = evaluate(t)
+        return Q, np.where(np.isfinite(Q).all(axis=1), _distance(np.nan_to_num(Q), q_ref, w), math.inf)
 
-    q_best, D_best = at(t0)
-    assert q_best is not None  # the grid sample exists
-    k = max(1, math.ceil((hi - lo) / step))
-    h = (hi - lo) / k if hi > lo else 0.0
-    neighbours = [t for t in (t0 - h, t0 + h) if lo - 1e-15 <= t <= hi + 1e-15 and h > 0]
-    lower = []
-    for t in neighbours:
-        q, D = at(t)
-        if q is not None and D < D0:
-            lower.append((t, q, D))
-    if not lower and neighbours:  # a local minimum of the distance on the grid: golden section
-        a, c = min(neighbours + [t0]), max(neighbours + [t0])
-        g = 0.5 * (math.sqrt(5.0) - 1.0)
-        x1, x2 = c - g * (c - a), a + g * (c - a)
-        f1, f2 = at(x1)[1], at(x2)[1]
+    Q0, D0 = at(np.array([t0]))
+    q_best, D_best = Q0[0], float(D0[0])
+    near = np.array([t for t in (t0 - h, t0 + h) if h > 0 and lo - 1e-15 <= t <= hi + 1e-15])
+    if not near.size:
+        return q_best
+    lower = [float(t) for t, D in zip(near, at(near)[1], strict=True) if D < D_best]
+    if not lower:  # a local minimum of the distance on the grid
+        a, c = min(float(near.min()), t0), max(float(near.max()), t0)
         while c - a > tol:
-            if f1 <= f2:
-                c, x2, f2 = x2, x1, f1
-                x1 = c - g * (c - a)
-                f1 = at(x1)[1]
-            else:
-                a, x1, f1 = x1, x2, f2
-                x2 = a + g * (c - a)
-                f2 = at(x2)[1]
-        t_min = x1 if f1 <= f2 else x2
-        q, D = at(t_min)
-        if D < D_best and free(q):
-            return q
-        if q is not None and D < D_best:
-            lower = [(t_min, q, D)]
-    for t_in, _, _ in lower:  # bisect towards a nearer neighbour, which collides
+            t = np.linspace(a, c, _SECTIONS + 2)
+            i = int(np.argmin(at(t)[1]))
+            a, c = float(t[max(i - 1, 0)]), float(t[min(i + 1, t.size - 1)])
+        Q, D = at(np.array([0.5 * (a + c)]))
+        if D[0] < D_best:
+            if not cm.in_collision(Q[0]):
+                return Q[0]
+            lower = [0.5 * (a + c)]
+    for t_in in lower:  # towards a nearer point that collides: the boundary of the free region
         good, bad = t0, t_in
         while abs(bad - good) > tol:
-            mid = 0.5 * (good + bad)
-            q, D = at(mid)
-            if free(q):
-                good = mid
-                if D < D_best:
-                    q_best, D_best = q, D
-            else:
-                bad = mid
+            t = np.linspace(good, bad, _SECTIONS + 2)[1:-1]
+            Q, D = at(t)
+            blocked = np.ones(t.size, dtype=bool)
+            ok = np.isfinite(D)
+            if ok.any():
+                blocked[ok] = cm.in_collision_batch(Q[ok])
+            j = int(np.argmax(blocked)) if blocked.any() else t.size
+            if j > 0:
+                good = float(t[j - 1])
+                i = int(np.argmin(D[:j]))
+                if D[i] < D_best:
+                    q_best, D_best = Q[i], float(D[i])
+            if j < t.size:
+                bad = float(t[j])
     return q_best
 
 
