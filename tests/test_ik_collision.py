@@ -6,7 +6,8 @@ Truths:
   (``solve_batch`` at every scanned value, ``CollisionModel.in_collision_batch`` on each branch):
   every scanned sample strictly inside a returned interval is free (the proved claim), and every
   free scanned sample lies within ``tol`` of a returned interval or of an undecided stretch,
-  unless its run of free samples is narrower than ``step`` (the stated sampling limit);
+  unless its run of free samples is narrower than ``step`` (the stated sampling limit) or its
+  exact clearance is within ``GRAZING`` of the margin (where the proof stops short of a contact);
 * the self-motion bound: dense samples of a branch over each certified cell lie in the cell's
   ball, and the Lipschitz constant of G is never exceeded by random pairs of configurations;
 * nearest with a model: free, in limits, the pose reproduced (FK), equal to the limits-only
@@ -36,6 +37,9 @@ from planner.ik import collision_free as cf
 from planner.ik.self_motion import SelfMotion, tube
 
 MBM = Path(__file__).parent / "data" / "mbm" / "panda"
+#: A free interval may stop short of a grazing contact: where the clearance is below the margin
+#: plus about ‖W‖·‖v‖·tol the proof's balls cannot close (docs/closed_forms.md) [m].
+GRAZING = 1e-3
 
 
 @functools.cache
@@ -92,7 +96,7 @@ def check_against_scan(ik, T, cm, found, *, n: int = 20_000) -> int:
     ends = [x for ivs in found.limits for iv in ivs for x in iv]
     if not ends:
         return 0
-    t, free, _ = _scan(ik, T, cm, min(ends), max(ends), n)
+    t, free, Q = _scan(ik, T, cm, min(ends), max(ends), n)
     spacing = t[1] - t[0] if n > 1 else 0.0
     for b in range(free.shape[1]):
         strict = np.zeros(t.size, dtype=bool)
@@ -105,9 +109,13 @@ def check_against_scan(ik, T, cm, found, *, n: int = 20_000) -> int:
         for i, j in _runs(missed):
             run = [r for r in _runs(free[:, b]) if r[0] <= i < r[1]][0]
             width = (run[1] - run[0]) * spacing
-            assert width < found.step, (
+            if width < found.step:
+                continue  # a free window the sampling of colliding stretches may skip
+            grazing = max(cm.clearance(Q[m, b]) for m in range(i, j))
+            assert grazing <= cm.margin + GRAZING, (
                 f"branch {b}: free parameters {t[i]:.9f} … {t[j - 1]:.9f} (a free run {width:.4g} rad "
-                f"wide) lie in no free interval {found.branches[b]} nor undecided stretch"
+                f"wide, clearance up to {grazing:.3g} m) lie in no free interval {found.branches[b]} "
+                "nor undecided stretch"
             )
     return int(free.sum())
 

@@ -22,11 +22,15 @@ the parameters t whose configuration is within the limits and collision-free on 
 
 **What is a tolerance.** Cells are halved until proved or narrower than ``tol`` [rad of t]: each
 end of a returned interval that is not an end of the limits' interval lies within ``tol`` of a
-parameter whose configuration the exact model finds in collision, or of a stretch left
-undecided (listed in :attr:`FreeIntervals.unproven`: a singular or discontinuous stretch of the
-branch where the speed bound fails, or a grazing contact whose clearance stays within
-~‖W‖·‖v‖·tol of the margin). A stretch found in collision is sampled every ``step`` [rad] only:
-a free window narrower than ``step`` between two colliding samples is not found.
+parameter where the proof failed: the exact model finds a collision there, or its proven lower
+bound is below the margin, or ρ stays below the ball's radius (a grazing contact: the
+clearance is within about ‖W‖·‖v‖·tol of the margin, and the interval may stop short of the
+contact by tol times the bounds' conservativeness, ‖W‖·‖v‖ / |d clearance / dt|; seen: 3e-5
+rad at tol = 1e-6 with 1e-5 m of clearance), or a stretch left undecided (listed in
+:attr:`FreeIntervals.unproven`: a singular or discontinuous stretch of the branch where the
+speed bound fails, or the evaluation cap). A stretch found in collision is sampled every
+``step`` [rad] only: a free window narrower than ``step`` between two colliding samples is not
+found.
 
 **Choices.** :func:`nearest` returns the free solution nearest to a reference: the limits-only
 nearest when it is free (then it is the optimum over the free set too); otherwise the free
@@ -451,7 +455,7 @@ class _Sweep:
         self._flush()
         if status == "blocked":
             self.last_blocked = t_c
-            if self._last_free():
+            if self.leaves and self.leaves[-1][2] in ("free", "boundary"):  # a free stretch may end inside
                 self._resolve(a, b, q_a, q_b, left_free=True, right_free=False)
             else:
                 self._emit(a, b, "blocked", q_a, q_b)
