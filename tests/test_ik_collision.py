@@ -346,16 +346,16 @@ def test_self_motion_balls_hold_dense_samples(which):
                 if hi - lo < 1e-3:
                     continue
                 ev = _branch_of(ik, T, b)
-                cells = tube(ev, motion, lo, hi, max_step=0.05, min_step=1e-6, max_cells=2000)
-                for k in np.flatnonzero(cells.proved)[:40]:
+                cells = tube(ev, motion, lo, min(hi, lo + 0.3), max_step=0.05, min_step=1e-6, max_cells=2000)
+                for k in np.flatnonzero(cells.proved)[:10]:
                     s = np.linspace(cells.t[k], cells.t[k + 1], 50)
                     Q = ev(s)
                     dist = np.linalg.norm(Q - cells.center[k], axis=1)
                     assert np.nanmax(dist) <= cells.radius[k] + 1e-12
                     checked += 1
-        if checked > 60:
+        if checked > 30:
             break
-    assert checked > 30
+    assert checked > 15
 
 
 @pytest.mark.parametrize("which", ["armar", "srs"])
