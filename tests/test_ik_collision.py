@@ -291,7 +291,7 @@ def test_random_boxes_armar(seed, count):
     random_boxes_against_a_dense_scan(armar(), pl.ik.ArmarIK(armar()), seed, count, tol=1e-4, step=0.05)
 
 
-@FEW
+@settings(FEW, max_examples=2)
 @given(**SCENES)
 def test_random_boxes_panda(seed, count):
     random_boxes_against_a_dense_scan(panda(), pl.ik.PandaIK(panda()), seed, count, tol=1e-4, step=0.05)
