@@ -129,6 +129,7 @@ class ClearanceQP:
         self.Phi = sample_basis(knots, self.s)
         self.floor: np.ndarray | None = None  # (M, P) b from the seed
         self._cand: np.ndarray | None = None
+        self._rows: tuple[np.ndarray, np.ndarray] | None = None
         pair_of = np.array([p.pair for p in model.proxy_pairs], dtype=np.int64)
         self.pair_of = pair_of
         self._static_rows(arm)
@@ -163,6 +164,12 @@ class ClearanceQP:
         self.bez_lo = np.concatenate([(lo[i, 1:] - self.q0).T.ravel() for i in (0, 1)])
         self.bez_hi = np.concatenate([(hi[i, 1:] - self.q0).T.ravel() for i in (0, 1)])
 
+    def _sample_rows(self) -> np.ndarray:
+        """Return the rows (n · M, N · n) of every sample's position, joint-major (kept until Φ changes)."""
+        if self._rows is None or self._rows[0] is not self.Phi:
+            self._rows = (self.Phi, self._joint_rows(self.Phi))
+        return self._rows[1]
+
     # -- evaluation ---------------------------------------------------------------------
     def positions(self, U: np.ndarray) -> np.ndarray:
         """Return q at the samples (M, n) of jerks U (N, n)."""
@@ -175,8 +182,11 @@ class ClearanceQP:
         """
         Qs = self.positions(U)
         pairs = self._cand
-        out = [self.model.signed_distances(np.ascontiguousarray(q), pairs=pairs) for q in Qs]
-        return Qs, np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
+        C = len(self.pair_of) if pairs is None else len(pairs)
+        d, J = np.empty((len(Qs), C)), np.empty((len(Qs), C, self.n))
+        for m, q in enumerate(Qs):
+            d[m], J[m] = self.model.signed_distances(np.ascontiguousarray(q), pairs=pairs)
+        return Qs, d, J
 
     def _select(self, cand: np.ndarray | None) -> None:
         """Restrict the evaluations to the proxy pairs ``cand`` (None: all of them)."""
@@ -188,13 +198,24 @@ class ClearanceQP:
     def _candidates(self, U: np.ndarray):
         """Evaluate every pair at U, keep those within :data:`_CANDIDATE` of their bound somewhere.
 
-        Returns (q, d, J) of the kept pairs (the evaluations then ask only them).
+        Every pair's distance is computed without its Jacobian (:meth:`proxy_distances`), the
+        Jacobians of the kept pairs only. Returns (q, d, J) of the kept pairs (the evaluations
+        then ask only them).
         """
-        self._select(None)
-        Qs, d, J = self.distances(U)
+        Qs = self.positions(U)
+        d = self.proxy_distances(Qs)
         keep = np.flatnonzero(np.min(d - self.floor, axis=0) < _CANDIDATE)
         self._select(keep)
-        return Qs, d[:, keep], J[:, keep]
+        return self.distances(U)
+
+    def proxy_distances(self, Qs: np.ndarray) -> np.ndarray:
+        """Return the distances (M, P) [m] of every proxy pair at the configurations Qs (M, n)."""
+        kernel = self.model.kernel
+        d = np.empty((len(Qs), len(self.pair_of)))
+        for m, q in enumerate(Qs):
+            res = kernel.distances(np.ascontiguousarray(q), jacobian=False)
+            d[m] = self.model.signed_distances(q)[0] if res is None else res[0]  # None: it raises
+        return d
 
     def required(self, d_seed: np.ndarray) -> None:
         """Set the required clearance b (M, P) = min(c, d_seed − slack) from the seed's distances."""
@@ -260,7 +281,7 @@ class ClearanceQP:
         now_c = np.einsum("rj,rj->r", Jr, Qs[m_idx] - self.q0)
         rhs_c = self._F[m_idx, p_idx] + lift - d[m_idx, p_idx] + now_c
         rhs_c = np.where(rhs_c > now_c, now_c + 0.5 * (rhs_c - now_c), rhs_c)
-        A_s = self._joint_rows(self.Phi)  # every sample's position, joint-major
+        A_s = self._sample_rows()
         now = (Qs - self.q0).T.ravel()
         M = self.Phi.shape[0]
         klo = np.maximum(np.repeat(self.lim_lo, M), now - radius)

@@ -304,7 +304,7 @@ def plan(
         max_iterations=max_iterations,
         shortcuts=shortcuts,
         deadline=clock + time_limit,
-        screen=_model(arm, model.scene, segments.target + _SCREEN_CLEARANCE),
+        screen_margin=segments.target + _SCREEN_CLEARANCE,
     )
     q_goal = goals[path.goal]
     seed_time = time.perf_counter() - tick
@@ -404,7 +404,7 @@ def _optimized(model, arm, layout, q0, q_goal, seed_states, rates, *, clearance,
     K = layout.knots
     qp = ClearanceQP(model, K, q0, q_goal, clearance=clearance)
     U_seed = seed_states[3]
-    _, d_seed, _ = qp.distances(U_seed)
+    d_seed = qp.proxy_distances(qp.positions(U_seed))
     qp.required(d_seed)
     U, iterations, certify_time = U_seed, 0, 0.0
     reason = ""
@@ -438,6 +438,6 @@ def _optimized(model, arm, layout, q0, q_goal, seed_states, rates, *, clearance,
         width = 0.5 / (K - 1)
         s_new = np.clip(s_fail + width * np.linspace(-1.0, 1.0, 5), 1e-6, 1.0 - 1e-6)
         seed_q = q0 + sample_basis(K, s_new) @ U_seed
-        d_new = np.stack([model.signed_distances(np.ascontiguousarray(q))[0] for q in seed_q])
+        d_new = qp.proxy_distances(seed_q)
         qp.add_samples(s_new, d_new, raise_by=0.002 * (round_ + 1))
     return None, reason, iterations, cuts, certify_time

@@ -107,21 +107,28 @@ _TRAPPED, _ADVANCED, _REACHED = 0, 1, 2
 class _Search:
     """One RRT-Connect search (the state shared by extend and connect).
 
-    ``lazy``: an edge is only screened (:meth:`Segments.screened`; by ``screen``, a model of a
-    larger margin, from nodes clear of that margin), and the path found is proven afterwards;
+    ``lazy``: an edge is only screened (:meth:`Segments.screened`; at ``screen_margin``, a
+    larger margin, from nodes clear of it), and the path found is proven afterwards;
     else every edge is proven as it is added. Either way a new node's
     clearance bound must be ≥ the segments' target plus ``state_clearance``, or at least its
     parent's (a tree may grow out of a tight start or goal, never into a tighter place).
     """
 
-    def __init__(self, segments: Segments, step: float, state_clearance: float, *, lazy: bool, screen=None):
+    def __init__(
+        self,
+        segments: Segments,
+        step: float,
+        state_clearance: float,
+        *,
+        lazy: bool,
+        screen_margin: float | None = None,
+    ):
         self.segments = segments
         self.step = step
         self.floor = segments.target + state_clearance
         self.target = segments.target
         self.lazy = lazy
-        self.screen = screen
-        self.screen_margin = np.inf if screen is None else float(screen.margin)
+        self.screen_margin = np.inf if screen_margin is None else float(screen_margin)
 
     def extend(self, tree: _Tree, x: np.ndarray) -> tuple[int, int]:
         """Extend ``tree`` toward x: (status, index of the new node or −1)."""
@@ -135,7 +142,7 @@ class _Search:
         new = x.copy() if reached else q + (self.step / dist) * d
         seg = self.segments
         wide = float(np.min(tree.L[i])) >= self.screen_margin
-        s = seg.reach(q, new, model=self.screen if wide else None)
+        s = seg.reach(q, new, margin=self.screen_margin if wide else None)
         if s < 1.0:  # blocked: keep what the screen passed, half of it when the step is long
             if s == 0.0:
                 return _TRAPPED, -1
@@ -172,7 +179,7 @@ def seed_path(
     shortcuts: int,
     state_clearance: float = 0.005,
     deadline: float | None = None,
-    screen=None,
+    screen_margin: float | None = None,
 ) -> SeedPath:
     """Return a proven-free, shortcut polyline from ``start`` (n,) to one of ``goals`` (k, n).
 
@@ -194,9 +201,9 @@ def seed_path(
         [m] A new tree node's clearance bound must be ≥ the margin + this.
     deadline : float, optional
         ``time.perf_counter()`` value after which the search stops (NotConverged): a last stop.
-    screen : CollisionModel, optional
-        The lazy search's screen: the same arm and scene with a larger margin, so that the
-        edges it passes are likely to be proven (default: the segments' model).
+    screen_margin : float, optional
+        [m] The lazy search's screen margin (:meth:`Segments.hits`), larger than the model's
+        so that the edges it passes are likely to be proven (default: the model's).
 
     Raises
     ------
@@ -210,7 +217,9 @@ def seed_path(
             return SeedPath(np.stack([start, g]), k, 0, 1 + len(goals), 2, False)
     count = 0
     for lazy in (True, False):
-        search = _Search(segments, step, state_clearance, lazy=lazy, screen=screen if lazy else None)
+        search = _Search(
+            segments, step, state_clearance, lazy=lazy, screen_margin=screen_margin if lazy else None
+        )
         found = _rrt_connect(
             search, start, start_bounds, goals, goal_bounds, rng, max_iterations - count, deadline
         )

@@ -32,13 +32,16 @@ import importlib
 
 import numpy as np
 
-__all__ = ["Segments", "STEP_FRACTION", "REACH", "MIN_STEP"]
+__all__ = ["Segments", "STEP_FRACTION", "REACH", "MIN_STEP", "FIRST_SCREEN"]
 
 #: Share of the excess over the margin a one-sided window may use up (any value < 1 is sound).
 STEP_FRACTION = 0.9
 
 #: The two-sided window tried first, in units of the one-sided reach (ℓ − m) / r.
 REACH = 1.8
+
+#: Screen points of a segment checked before the others (the segment's start side).
+FIRST_SCREEN = 3
 
 #: The shortest window (a fraction of the segment) the walk takes before it refuses.
 MIN_STEP = 1e-6
@@ -98,27 +101,50 @@ class Segments:
         """Return r (E,) [m]: the most any point of each pair moves along a → b (module docstring)."""
         return self.weights @ np.abs(b - a)
 
-    def screened(self, a: np.ndarray, b: np.ndarray, *, model=None) -> bool:
+    def screened(self, a: np.ndarray, b: np.ndarray, *, margin: float | None = None) -> bool:
         """Return False when some screen point of a → b, b included, is in collision (exact check).
 
-        ``model``: the collision model asked (default the segments' own; e.g. one with a larger
-        margin, so that what the screen passes is likely to be proven).
+        ``margin``: the proxy screen's margin [m] (default the model's; e.g. a larger one, so
+        that what the screen passes is likely to be proven; :meth:`hits`).
         """
-        return self.reach(a, b, model=model) == 1.0
+        return self.reach(a, b, margin=margin) == 1.0
 
-    def reach(self, a: np.ndarray, b: np.ndarray, *, model=None) -> float:
+    def reach(self, a: np.ndarray, b: np.ndarray, *, margin: float | None = None) -> float:
         """Return the largest screen point s ∈ {0, …, 1} of a → b before the first one in collision.
 
         1.0 when every screen point (b included) is free; 0.0 when the first is not.
+        The points nearest to a are screened first (:data:`FIRST_SCREEN` of them): most blocked
+        segments stop there, and the rest are screened only when they pass.
         """
         count = max(1, int(np.ceil(float(np.max(np.abs(b - a))) / self.resolution)))
         s = np.linspace(0.0, 1.0, count + 1)[1:]
-        model = self.model if model is None else model
-        hit = model.in_collision_batch(a + s[:, None] * (b - a))
+        Q = a + s[:, None] * (b - a)
+        hit = self.hits(Q[:FIRST_SCREEN], margin=margin)
+        if not np.any(hit) and count > FIRST_SCREEN:
+            hit = np.r_[hit, self.hits(Q[FIRST_SCREEN:], margin=margin)]
         if not np.any(hit):
             return 1.0
         k = int(np.argmax(hit))
         return 0.0 if k == 0 else float(s[k - 1])
+
+    def hits(self, Q: np.ndarray, *, margin: float | None = None) -> np.ndarray:
+        """Return the screen's verdicts (M,) bool of the configurations Q (M, n) [rad].
+
+        The compiled proxy screen at ``margin`` [m] (default the model's margin m) decides the
+        rows it can; the rows it leaves undecided are decided by the exact
+        :meth:`CollisionModel.in_collision` (at m). With ``margin`` = m this is
+        :meth:`CollisionModel.in_collision_batch`; with a larger one a row is refused where the
+        proxy proves the exact distance below it (a screen, not a proof).
+        """
+        model = self.model
+        Q = np.ascontiguousarray(Q, dtype=float)
+        status = model.kernel.screen_batch(Q, self.margin if margin is None else float(margin))
+        if np.any(status < 0):  # not finite or out of bound: the model's own message
+            return model.in_collision_batch(Q)
+        out = status == 1
+        for k in np.flatnonzero(status == 2):
+            out[k] = model.in_collision(Q[k])
+        return out
 
     def free(
         self, a: np.ndarray, b: np.ndarray, *, bounds_a: np.ndarray | None = None, screen: bool = True
