@@ -131,10 +131,20 @@ class Independent:
         return min(r.min_distance for r in self.gdata.distanceResults)
 
 
+_CHECKS: dict[int, tuple[Scene | None, Independent]] = {}
+
+
+def independent(scene: Scene | None) -> Independent:
+    """The Independent check of ``scene``, built once per scene object (the scenes are cached)."""
+    if id(scene) not in _CHECKS:
+        _CHECKS[id(scene)] = (scene, Independent(scene))  # the scene kept: its id stays its own
+    return _CHECKS[id(scene)][1]
+
+
 def verify(traj: pl.Trajectory, scene, *, dt: float = 0.002, every: int = 10) -> float:
     """Resample at(t) every dt: 0 on a contact at a sample, else the least clearance of each ``every``-th."""
     t = np.linspace(traj.t[0], traj.t[-1], int(np.ceil(traj.duration / dt)) + 1)
-    check = Independent(scene)
+    check = independent(scene)
     Q = traj.at(t)[0]
     if any(check.closer_than(q, 0.0) for q in Q):
         return 0.0
@@ -223,7 +233,13 @@ def test_pose_goal_comes_from_the_closed_form_intervals():
 def test_pose_goal_from_numeric_ik_where_there_is_no_closed_form(monkeypatch):
     import importlib
 
+    from planner.planning import pipeline
+
     monkeypatch.setattr(importlib.import_module("planner.ik.analytic"), "closed_form_of", lambda arm: None)
+    # fewer random starts of the numeric IK than the default 16 (the start's own solution and
+    # a few others are enough to exercise the path)
+    few = functools.partial(pipeline.goal_configurations, numeric_starts=4)
+    monkeypatch.setattr(pipeline, "goal_configurations", few)
     scene, start, goal = request("box", 2)
     arm = panda()
     T = arm.fk(goal)
@@ -334,7 +350,7 @@ def test_proven_segments_are_free_on_dense_resampling():
     scene, start, _ = request("bookshelf_small", 2)
     arm = panda()
     seg = Segments(CollisionModel(arm, scene))
-    check = Independent(scene)
+    check = independent(scene)
     rng = np.random.default_rng(11)
     proven = 0
     for _ in range(12):

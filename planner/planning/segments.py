@@ -21,9 +21,11 @@ pair stays ≥ the model's margin m at every s, proven, not sampled:
   :data:`MIN_STEP`, or more than ``max_steps`` evaluations, and the segment is refused
   (conservatively: a refused segment may be free).
 
-The **screen** (:meth:`Segments.screened`) tests evenly spaced points, the end included, with the
-exact in-collision check in one batch, at most ``resolution`` [rad] apart in every joint: not a
-proof, but most segments that hit an obstacle stop there, before the walk.
+The **screen** (:meth:`Segments.screened`) tests evenly spaced points, the end included, at most
+``resolution`` [rad] apart in every joint, with the compiled proxy screen and the exact check
+where it is undecided (:meth:`Segments.hits`; the first :data:`FIRST_SCREEN` points in one
+batch, the rest in a second when they pass): not a proof, but most segments that hit an
+obstacle stop there, before the walk.
 """
 
 from __future__ import annotations
