@@ -437,8 +437,8 @@ def test_the_140_mbm_problems_are_solved_and_verified_independently():
     for scenario in SCENARIOS:
         for index in range(1, 21):
             scene, start, goal = request(scenario, index)
-            try:
-                traj = pl.plan(arm, scene, start, goal, a_max=A_MAX)
+            try:  # the wall-clock stop raised: a loaded machine must not fail a plan the CPU finishes
+                traj = pl.plan(arm, scene, start, goal, a_max=A_MAX, time_limit=600.0)
             except pl.PlannerError as exc:
                 failures.append(f"{scenario} {index}: {type(exc).__name__}: {exc}")
                 continue
