@@ -39,13 +39,18 @@ def _sci(x: float) -> str:
 
 
 def single_target_reaches(report: dict) -> list[str]:
-    """Return the report's reach problems with one target and no kick (no switch, no perturbation)."""
+    """Return the report's plain single-target reaches.
+
+    One target, no kick (no switch, no perturbation), no obstacles and no via points (the gap
+    among obstacles is another matter: docs/control_collision.md).
+    """
     from planner import problems
 
     out = []
     for name, entry in report["problems"].items():
         p = problems.load(entry["file"])
-        if p.follow_poses is None and not p.switches and not p.perturbations:
+        plain = p.scene is None and p.task is None
+        if plain and p.follow_poses is None and not p.switches and not p.perturbations:
             out.append(name)
     return out
 
