@@ -133,6 +133,19 @@ def near_singular(draw):
 @settings(derandomize=True, deadline=None, max_examples=40)
 @given(near_singular())
 def test_closed_form_agrees_with_numeric_near_singular(rounded, case):
+    """Within 1e-12 … 1e-6 of q2, q4 or q6 = 0 on rounded URDFs (:func:`_agrees_near_singular`)."""
+    _agrees_near_singular(rounded, case)
+
+
+@pytest.mark.slow
+@settings(derandomize=True, deadline=None, max_examples=400)
+@given(near_singular())
+def test_closed_form_agrees_with_numeric_near_singular_400(rounded, case):
+    """The same over 400 examples."""
+    _agrees_near_singular(rounded, case)
+
+
+def _agrees_near_singular(rounded, case):
     """Within 1e-12 … 1e-6 of q2, q4 or q6 = 0 on rounded URDFs: no Unreachable, the global nearest.
 
     The pose comes from a configuration (a known solution): intervals are not empty; nearest

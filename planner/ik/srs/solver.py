@@ -27,7 +27,7 @@ from planner._checks import (
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.interval_sets import merge_intervals
 from planner.ik.polish import Polisher
-from planner.ik.srs import search
+from planner.ik.srs import family, search
 from planner.ik.srs.arm_angle import BRANCHES, TAU_MARGIN, ArmAngleForm, rotation
 from planner.ik.srs.intervals import LIMIT_TOL, assemble, feasible_cells
 from planner.ik.srs.native import compiled_for
@@ -54,6 +54,7 @@ _MOVED = 1e-9  # rad: a descent that moves a joint farther than this re-reads th
 _SINGULAR_BAND = 1e-2  # nearest descends on the arm's FK where _singularity(q) is below this ...
 _EXACT = 1e-14  # ... and everywhere on an arm whose misfit (SrsParams.misfit) exceeds this
 _STARTS = 12  # the most candidates _multistart descends from
+_FAMILY_TOL = 1e-12  # m and rad: ‖e‖ an aligned family's member must be polished to
 _REF_PATIENCE = 20  # _multistart's Newton from q_ref: iterations without halving the error before it stops
 
 
@@ -355,17 +356,52 @@ class SrsIK:
         q, b, psi = self._closed_nearest(T, ref, w, window=window)
         if window is not None:
             return q, b, psi
+        found = self._descended(T, ref, w, (q, b, psi))
+        if self._near[0] <= search.FAMILY_GAP:
+            return self._with_families(T, ref, w, found)
+        return found
+
+    def _descended(self, T, ref, w, first):
+        """(q, b, ψ): the closed form's answer ``first`` descended on the FK as :meth:`_nearest` says."""
+        q, b, psi = first
         if self._inexact:
             if self._near[0] <= search.FAMILY_GAP:
-                return self._multistart(T, ref, w, (q, b, psi))
+                return self._multistart(T, ref, w, first)
         elif self._singularity(q) >= _SINGULAR_BAND:
-            return q, b, psi
+            return first
         p = self._refined(T, q, ref, w)
         if p is None:
-            return q, b, psi
+            return first
         if float(np.abs(p - q).max()) > _MOVED:
             psi, b = self.arm_angle(p)
         return p, b, psi
+
+    def _with_families(self, T, ref, w, found):
+        """(q, b, ψ): ``found`` or, when nearer ref, a solution polished from an aligned family's member.
+
+        The seeds of :func:`planner.ik.srs.family.members` (the member nearest ref of every
+        family θ_i + σ θ_k = s the pose comes within FAMILY_GAP of) are each polished by
+        Newton on the arm's own FK (:meth:`Polisher.polish`) and kept only when ‖e‖ ≤ 1e-12
+        and :meth:`_passes` holds (within the limits, the pose reproduced); the nearest kept
+        one, descended by :meth:`_refined`, replaces ``found`` when nearer in the weighted norm.
+        """
+        q, b, psi = found
+        best = float(w @ (q - ref) ** 2)
+        seeds = family.members(self.form, self.form.setup(T[None]), self.lower, self.upper, ref, w)
+        moved = False
+        for seed in seeds:
+            p, err = self._polisher.polish(T, seed)
+            if not err <= _FAMILY_TOL or not self._passes(T[None], p[None, None])[0, 0]:
+                continue
+            d = float(w @ (p - ref) ** 2)
+            if d < best:
+                q, best, moved = p, d, True
+        if not moved:
+            return found
+        p = self._refined(T, q, ref, w)
+        q = q if p is None else p
+        psi, b = self.arm_angle(q)
+        return q, b, psi
 
     def _refined(self, T, q, ref, w) -> np.ndarray | None:
         """Return q polished and descended toward ref on the arm's FK, or None when that is no nearer.
