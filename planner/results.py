@@ -244,6 +244,14 @@ class PlanInfo(Result):
     (re-solves with rows added where a certificate failed); ``rng_seed`` the seed given.
     Timings [s]: ``goal_time``, ``seed_time``, ``optimize_time``, ``certify_time``,
     ``planning_time`` (all of it, the model's construction included).
+
+    A plan through via points with a stop (``plan(..., via=...)``) adds ``legs``: per leg
+    (start → via[0] → … → goal) its ``status``, ``start_time`` and ``end_time`` [s] on the
+    joined motion, ``duration`` (slowed onto the joined grid) and ``shortest_duration`` [s],
+    ``knots``, ``goal`` (the configuration reached [rad]), ``goal_source``, ``min_clearance``
+    [m] (its certificate's) and ``cuts``; the other fields are then of the whole motion (counts
+    and times summed over the legs; ``goal*`` the last leg's; ``certificate`` the leg of the
+    least clearance, its ``leg`` index added, ``evaluations`` and ``windows`` summed).
     """
 
     fallback_reason: str | None
@@ -274,6 +282,7 @@ class PlanInfo(Result):
     optimize_time: float = _timing()
     certify_time: float = _timing()
     planning_time: float = _timing()
+    legs: list | None = _optional()
 
 
 _TYPES = {cls.__name__: cls for cls in (ReachInfo, OptimumInfo, RetimeInfo, PlanInfo)}

@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -46,6 +47,7 @@ from planner.planning.optimize import ClearanceQP, sample_basis
 from planner.planning.polyline import allocate, polyline_states
 from planner.planning.seed import seed_path
 from planner.planning.segments import Segments
+from planner.planning.stops import join, stop_targets
 from planner.planning.timing import shortest_duration
 from planner.results import PlanInfo
 from planner.robots.arm import Arm
@@ -176,6 +178,7 @@ def plan(
     optimize: bool = True,
     tol: float = 1e-3,
     dt: float | None = None,
+    via=None,
 ) -> Trajectory:
     """Plan a certified, collision-free, minimum-jerk, rest-to-rest motion from start to goal.
 
@@ -189,9 +192,12 @@ def plan(
     ----------
     arm : planner.robots.Arm
         An arm with collision geometry (``planner.robots.from_urdf(..., srdf=..., spheres=...)``).
-    scene : planner.collision.Scene, planner.collision.CollisionModel or None
+    scene : planner.collision.Scene, planner.collision.CollisionModel, None, or a list of them
         The obstacles in the arm's base frame (None: the arm alone, self-collision only). A
         CollisionModel of the same arm and margin is used as it is (reuse it across plans).
+        With ``via``, a list of len(via) + 1 of them gives each leg its own (e.g. an object
+        carried between two stops: :func:`planner.collision.attach`); a CollisionModel in the
+        list may then be of another arm with the same chain (joints, limits and tip).
     start : array (n,)
         [rad] The start configuration, within the limits and free.
     goal : array (n,) or (4, 4)
@@ -228,6 +234,15 @@ def plan(
     dt : float, optional
         [s] Sample the result every dt at most (evenly, both ends included; MIN_DT … MAX_DT);
         default: at the knots.
+    via : list of planner.trajopt.Via, optional
+        Via points where the arm stops (``Via.joint(q, stop=True)`` or ``Via.hand(T, stop=True)``
+        with T a (4, 4) pose, ``t`` None), in order: the motion is the legs start → via[0] →
+        … → goal, each planned and certified as above (a pose's configuration from the same
+        goal IK as a pose goal, nearest to the leg's start), joined into one trajectory at rest
+        at each via point (:mod:`planner.planning.stops`: a leg may be slowed, by at most a
+        few per cent usually, so that all share one knot grid). ``result.legs`` says when
+        each is reached. A via point without a stop, with a time, or a hand position only is
+        refused (InvalidInput).
 
     Returns
     -------
@@ -235,7 +250,8 @@ def plan(
         Sampled at its knots (or every ``dt``), its exact piecewise cubic kept (``at(t)`` evaluates it at any
         time), at rest at both ends; ``result`` a :class:`~planner.results.PlanInfo` with the
         certificate. Within the position limits and v_max, a_max, j_max at every time (exact
-        ranges of the cubic), certified collision-free on the exact model with the margin.
+        ranges of the cubic), certified collision-free on the exact model with the margin
+        (with ``via``: each leg on its own model, the certificate of every leg kept).
 
     Raises
     ------
@@ -253,7 +269,7 @@ def plan(
     clock = time.perf_counter()
     check_instance(arm, "arm", Arm, "a planner.robots.Arm")
     q0 = arm.check_q(start, "start")
-    target = _goal(arm, goal)
+    goal_target = _goal(arm, goal)
     margin = check_number(margin, "margin [m]", min=0.0, max=MAX_LENGTH)
     clearance = check_number(clearance, "clearance [m]", min=0.0, max=MAX_LENGTH)
     seed = check_count(seed, "seed", min=0, cap=2**63 - 1)
@@ -278,9 +294,133 @@ def plan(
             "v_max (or an arm whose URDF has velocity limits), a_max or j_max",
             status="no_limits",
         )
-    model = _model(arm, scene, margin)
-    check_endpoint(model, q0, "start")
+    stops = stop_targets(arm, via)
+    models = _models(arm, scene, margin, len(stops) + 1)
+    options: dict[str, Any] = {
+        "rates": rates,
+        "margin": margin,
+        "clearance": clearance,
+        "seed": seed,
+        "deadline": clock + time_limit,
+        "max_iterations": max_iterations,
+        "step": step,
+        "shortcuts": shortcuts,
+        "cuts": cuts,
+        "optimize": optimize,
+        "tol": tol,
+    }
+    legs = []
     rng = np.random.default_rng(seed)
+    q = q0
+    for i, (model, target) in enumerate(zip(models, [*stops, goal_target], strict=True)):
+        what = (
+            ("start", "goal")
+            if not stops
+            else ("start" if i == 0 else f"via[{i - 1}]", "goal" if i == len(stops) else f"via[{i}]")
+        )
+        legs.append(_leg(model, arm, q, target, rng=rng, names=what, **options))
+        q = legs[-1].q_goal
+    if len(legs) == 1:
+        leg = legs[0]
+        info = _leg_info(leg, margin, clearance, seed, leg.sol, leg.certificate, clock)
+        return _trajectory(arm, leg.sol, info, dt)
+    return _joined(arm, legs, options, dt, clock)
+
+
+def _same_kinematics(a: Arm, b: Arm) -> bool:
+    """Whether arms a and b have the same chain (joints, limits, tip), whatever their geometry."""
+    if a is b:
+        return True
+    if a.n != b.n or not np.allclose(a.tip_placement, b.tip_placement, rtol=0.0, atol=1e-12):
+        return False
+    if not (np.array_equal(a.lower, b.lower) and np.array_equal(a.upper, b.upper)):
+        return False
+    return all(
+        np.allclose(j.placement, k.placement, rtol=0.0, atol=1e-12)
+        and np.allclose(j.axis, k.axis, rtol=0.0, atol=1e-12)
+        and j.revolute == k.revolute
+        for j, k in zip(a.joints, b.joints, strict=True)
+    )
+
+
+def _models(arm: Arm, scene, margin: float, legs: int) -> list:
+    """Return the CollisionModel of each leg: one scene for all, or a list of ``legs`` of them."""
+    from planner.collision.model import CollisionModel
+
+    if not isinstance(scene, (list, tuple)):
+        model = _model(arm, scene, margin)
+        return [model] * legs
+    if len(scene) != legs:
+        raise InvalidInput(
+            f"scene: a list of scenes has one per leg (len(via) + 1 = {legs}), got {len(scene)}"
+        )
+    out = []
+    for i, item in enumerate(scene):
+        if isinstance(item, CollisionModel) and item.arm is not arm:
+            if not _same_kinematics(item.arm, arm):
+                raise InvalidInput(
+                    f"scene[{i}]: its CollisionModel's arm has another chain than the arm planned for"
+                )
+            if item.margin != margin:
+                raise InvalidInput(
+                    f"margin: scene[{i}]'s CollisionModel has margin {item.margin:g} m, not {margin:g} m"
+                )
+            out.append(item)
+        else:
+            out.append(_model(arm, item, margin))
+    return out
+
+
+@dataclass
+class _Leg:
+    """One rest-to-rest leg: its certified motion and what the pipeline recorded on the way."""
+
+    model: Any
+    limits: tuple
+    q0: np.ndarray
+    q_goal: np.ndarray
+    sol: Solution
+    certificate: Any
+    seed_sol: Solution
+    status: str
+    reason: str
+    iterations: int
+    rounds: int
+    source: str
+    candidates: int
+    path: Any
+    vertices: int
+    evaluations: int
+    knots: int
+    goal_time: float
+    seed_time: float
+    optimize_time: float
+    certify_time: float
+
+
+def _leg(
+    model,
+    arm: Arm,
+    q0: np.ndarray,
+    target: np.ndarray,
+    *,
+    rng: np.random.Generator,
+    names: tuple[str, str],
+    rates: dict,
+    margin: float,
+    clearance: float,
+    seed: int,
+    deadline: float,
+    max_iterations: int,
+    step: float,
+    shortcuts: int,
+    cuts: int,
+    optimize: bool,
+    tol: float,
+) -> _Leg:
+    """Plan one leg from q0 to ``target`` on ``model`` (the module's stages 1–5)."""
+    clock = time.perf_counter()
+    check_endpoint(model, q0, names[0])
     goals, source, candidates = goal_configurations(model, q0, target, seed=seed)
     goal_time = time.perf_counter() - clock
 
@@ -289,9 +429,9 @@ def plan(
     ends = min(segments.clearance_bound(q) for q in (q0, *goals))
     if ends < margin:
         raise NotConverged(
-            f"the clearance bound at the start or goal, {ends:.3g} m, is below the margin {margin:g} m "
-            "(the exact clearance is within the exact distance's tolerance of it): no segment "
-            "from there can be proven; lower the margin",
+            f"the clearance bound at the {names[0]} or {names[1]}, {ends:.3g} m, is below the margin "
+            f"{margin:g} m (the exact clearance is within the exact distance's tolerance of it): no "
+            "segment from there can be proven; lower the margin",
             status="unproven_ends",
         )
     segments.target = margin + min(_EDGE_CLEARANCE, 0.5 * (ends - margin))
@@ -303,7 +443,7 @@ def plan(
         step=step,
         max_iterations=max_iterations,
         shortcuts=shortcuts,
-        deadline=clock + time_limit,
+        deadline=deadline,
         screen_margin=segments.target + _SCREEN_CLEARANCE,
     )
     q_goal = goals[path.goal]
@@ -344,59 +484,193 @@ def plan(
         certify_time += spent
         if not cert.ok:
             raise NotConverged(
-                f"no certified motion: the optimizer gave none ({reason}) and the seed polyline's "
-                f"motion was refused by the certificate ({cert.reason})",
+                f"no certified motion from the {names[0]} to the {names[1]}: the optimizer gave none "
+                f"({reason}) and the seed polyline's motion was refused by the certificate ({cert.reason})",
                 status="uncertified",
                 solver="sqp-daqp",
             )
         chosen = _Attempt(seed_sol, cert)
-    sol, cert = chosen.sol, chosen.certificate
-    lower, upper = checked_limits(arm, q0, q_goal)
-    ratios = sol.rate_ratios(rates["v_max"], rates["a_max"], rates["j_max"])
-    pair_names = None if cert.pair is None else list(model.pairs[cert.pair].names)
-    info = PlanInfo(
+    return _Leg(
+        model=model,
+        limits=(rates["v_max"], rates["a_max"], rates["j_max"]),
+        q0=q0,
+        q_goal=q_goal,
+        sol=chosen.sol,
+        certificate=chosen.certificate,
+        seed_sol=seed_sol,
         status=status,
+        reason=reason,
         iterations=sqp_iterations,
+        rounds=rounds,
+        source=source,
+        candidates=candidates,
+        path=path,
+        vertices=int(vertices.shape[0]),
+        evaluations=segments.evaluations,
+        knots=K,
+        goal_time=goal_time,
+        seed_time=seed_time,
+        optimize_time=optimize_time,
+        certify_time=certify_time,
+    )
+
+
+def _certificate_record(model, cert) -> dict:
+    """Return a Certificate as PlanInfo's JSON data."""
+    return {
+        "ok": bool(cert.ok),
+        "min_clearance": float(cert.min_clearance),
+        "margin": float(cert.margin),
+        "tol": float(cert.tol),
+        "evaluations": int(cert.evaluations),
+        "windows": int(len(cert.window_bounds)),
+        "pair": cert.pair,
+        "pair_names": None if cert.pair is None else list(model.pairs[cert.pair].names),
+    }
+
+
+def _leg_info(leg: _Leg, margin: float, clearance: float, seed: int, sol, cert, clock: float) -> PlanInfo:
+    """Return the PlanInfo of a one-leg plan (motion ``sol``, certificate ``cert``)."""
+    arm = leg.model.arm
+    lower, upper = checked_limits(arm, leg.q0, leg.q_goal)
+    ratios = sol.rate_ratios(*leg.limits)
+    return PlanInfo(
+        status=leg.status,
+        iterations=leg.iterations,
         solver="sqp-daqp",
-        fallback_reason=None if status == "optimized" else reason,
+        fallback_reason=None if leg.status == "optimized" else leg.reason,
         margin=margin,
         clearance=clearance,
         duration=sol.duration,
-        knots=K,
+        knots=leg.knots,
         cost=sol.joint_cost,
-        seed_cost=seed_sol.joint_cost,
+        seed_cost=leg.seed_sol.joint_cost,
         velocity_ratio=ratios["velocity"],
         acceleration_ratio=ratios["acceleration"],
         jerk_ratio=ratios["jerk"],
         limit_margin=-sol.limit_excess(lower, upper),
         min_clearance=float(cert.min_clearance),
-        certificate={
-            "ok": bool(cert.ok),
-            "min_clearance": float(cert.min_clearance),
-            "margin": float(cert.margin),
-            "tol": float(cert.tol),
-            "evaluations": int(cert.evaluations),
-            "windows": int(len(cert.window_bounds)),
-            "pair": cert.pair,
-            "pair_names": pair_names,
-        },
-        goal_source=source,
-        goal_candidates=candidates,
-        goal=q_goal.tolist(),
-        seed_iterations=path.iterations,
-        seed_nodes=path.nodes,
-        seed_vertices=int(vertices.shape[0]),
-        seed_lazy=path.lazy,
-        seed_evaluations=segments.evaluations,
-        cuts=rounds,
+        certificate=_certificate_record(leg.model, cert),
+        goal_source=leg.source,
+        goal_candidates=leg.candidates,
+        goal=leg.q_goal.tolist(),
+        seed_iterations=leg.path.iterations,
+        seed_nodes=leg.path.nodes,
+        seed_vertices=leg.vertices,
+        seed_lazy=leg.path.lazy,
+        seed_evaluations=leg.evaluations,
+        cuts=leg.rounds,
         rng_seed=seed,
-        goal_time=goal_time,
-        seed_time=seed_time,
-        optimize_time=optimize_time,
-        certify_time=certify_time,
+        goal_time=leg.goal_time,
+        seed_time=leg.seed_time,
+        optimize_time=leg.optimize_time,
+        certify_time=leg.certify_time,
         planning_time=time.perf_counter() - clock,
     )
-    return _trajectory(arm, sol, info, dt)
+
+
+def _joined(arm: Arm, legs: list[_Leg], options: dict, dt: float | None, clock: float) -> Trajectory:
+    """Join the legs (:func:`planner.planning.stops.join`), certify each slowed leg, return the motion."""
+    rates = options["rates"]
+    joined, slowed, first = join([leg.sol for leg in legs])
+    tick = time.perf_counter()
+    certs = []
+    for i, (leg, sol) in enumerate(zip(legs, slowed, strict=True)):
+        cert, _ = _certified(leg.model, arm, sol, options["tol"])
+        if not cert.ok:
+            raise NotConverged(
+                f"leg {i} slowed onto the joined grid lost its certificate ({cert.reason})",
+                status="uncertified",
+                solver="sqp-daqp",
+            )
+        certs.append(cert)
+    join_certify = time.perf_counter() - tick
+    worst = int(np.argmin([c.min_clearance for c in certs]))
+    record = _certificate_record(legs[worst].model, certs[worst])
+    record.update(
+        evaluations=int(sum(c.evaluations for c in certs)),
+        windows=int(sum(len(c.window_bounds) for c in certs)),
+        leg=worst,
+    )
+    limits = (rates["v_max"], rates["a_max"], rates["j_max"])
+    ratios = joined.rate_ratios(*limits)
+    margin_q = min(
+        -s.limit_excess(*checked_limits(arm, leg.q0, leg.q_goal)) for leg, s in zip(legs, slowed, strict=True)
+    )
+    fallback = [f"leg {i}: {leg.reason}" for i, leg in enumerate(legs) if leg.status != "optimized"]
+    times = joined.times
+    records = [
+        {
+            "status": leg.status,
+            "start_time": float(times[first[i]]),
+            "end_time": float(times[first[i + 1]]),
+            "duration": float(s.duration),
+            "shortest_duration": float(leg.sol.duration),
+            "knots": int(leg.knots),
+            "goal": leg.q_goal.tolist(),
+            "goal_source": leg.source,
+            "min_clearance": float(c.min_clearance),
+            "cuts": int(leg.rounds),
+        }
+        for i, (leg, s, c) in enumerate(zip(legs, slowed, certs, strict=True))
+    ]
+    last = legs[-1]
+    info = PlanInfo(
+        status="optimized" if not fallback else "fallback",
+        iterations=sum(leg.iterations for leg in legs),
+        solver="sqp-daqp",
+        fallback_reason="; ".join(fallback) or None,
+        margin=options["margin"],
+        clearance=options["clearance"],
+        duration=joined.duration,
+        knots=int(joined.q.shape[0]),
+        cost=joined.joint_cost,
+        seed_cost=float(sum(leg.seed_sol.joint_cost for leg in legs)),
+        velocity_ratio=ratios["velocity"],
+        acceleration_ratio=ratios["acceleration"],
+        jerk_ratio=ratios["jerk"],
+        limit_margin=float(margin_q),
+        min_clearance=float(certs[worst].min_clearance),
+        certificate=record,
+        goal_source=last.source,
+        goal_candidates=last.candidates,
+        goal=last.q_goal.tolist(),
+        seed_iterations=sum(leg.path.iterations for leg in legs),
+        seed_nodes=sum(leg.path.nodes for leg in legs),
+        seed_vertices=sum(leg.vertices for leg in legs),
+        seed_lazy=any(leg.path.lazy for leg in legs),
+        seed_evaluations=sum(leg.evaluations for leg in legs),
+        cuts=sum(leg.rounds for leg in legs),
+        rng_seed=options["seed"],
+        goal_time=sum(leg.goal_time for leg in legs),
+        seed_time=sum(leg.seed_time for leg in legs),
+        optimize_time=sum(leg.optimize_time for leg in legs),
+        certify_time=sum(leg.certify_time for leg in legs) + join_certify,
+        planning_time=time.perf_counter() - clock,
+        legs=records,
+    )
+    if dt is not None:
+        return _trajectory(arm, joined, info, dt)
+    # the legs' own knots (every m_i-th knot of the joined grid), the joins once
+    index = np.unique(
+        np.concatenate(
+            [
+                first[i] + (first[i + 1] - first[i]) // (leg.knots - 1) * np.arange(leg.knots)
+                for i, leg in enumerate(legs)
+            ]
+        )
+    )
+    jerk = np.vstack([joined.jerk, joined.jerk[-1:]])[index]
+    return Trajectory(
+        times[index],
+        joined.q[index],
+        qd=joined.qd[index],
+        qdd=joined.qdd[index],
+        arm=arm,
+        info=info,
+        extras={"jerk": jerk},
+        cubic=joined,
+    )
 
 
 def _optimized(model, arm, layout, q0, q_goal, seed_states, rates, *, clearance, cuts, tol):
