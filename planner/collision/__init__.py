@@ -7,6 +7,7 @@ gradients. This package sits beside :mod:`planner.robots` and imports none of ``
 ``control`` or ``trajopt``: they call down into it.
 """
 
+from planner.collision.attached import attach
 from planner.collision.bodies import ArmGeometry, Body, SphereProxy
 from planner.collision.certificate import Certificate, certify
 from planner.collision.cover import Protrusion, protrusion, prove_cover
@@ -22,6 +23,7 @@ __all__ = [
     "Body",
     "SphereProxy",
     "ArmGeometry",
+    "attach",
     "GeometrySource",
     "load_geometry",
     "read_mesh",

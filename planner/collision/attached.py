@@ -1,0 +1,104 @@
+"""An object held by the hand: a body of the arm's geometry fixed to the tip frame.
+
+An object grasped with the hand at pose T_hand (base frame) and at pose T_obj there moves with
+the hand: in the frame of the arm's last joint (``Body.joint = n``, where the tip frame is at
+the fixed placement P_tip) its shapes are at
+
+    P_tip · T_hand⁻¹ · T_obj        (the object in the hand frame, carried by the last joint)
+
+so the held object is one more :class:`~planner.collision.Body` on joint n, checked exactly
+(coal) against the scene and against the arm's other bodies like any link. Its proxy
+spheres are fitted and proved to contain it by :func:`planner.collision.fit_proxy` (the
+same proof as the arm's own spheres) and appended to the arm's proxy. The pairs object–hand
+are never checked: the bodies on joint n (the hand and what is fixed to it, e.g. the fingers
+of a URDF whose finger joints are fixed) share its frame and are skipped as every same-frame
+pair is, and ``allowed`` names further bodies (e.g. fingers on joints of their own).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from planner._checks import as_label, as_pose, check_count
+from planner.collision.bodies import ArmGeometry, Body, SphereProxy
+from planner.collision.proxy import fit_proxy
+from planner.collision.shapes import Shape
+from planner.errors import InvalidInput
+
+__all__ = ["ATTACHED_BUDGET", "attach"]
+
+#: Most fitted proxy spheres of a held object. Few, so that the fit takes about a second (a
+#: budget of 12–24 took 6–9 s for a can, for a 2 mm tighter proxy): the proxy only guides the
+#: optimizer and screens; the exact shape decides every verdict and the certificate.
+ATTACHED_BUDGET = 8
+
+
+def attach(arm, shapes, *, name: str = "grasped", pose=None, allowed=(), budget: int = ATTACHED_BUDGET):
+    """Return ``arm`` carrying an object: its geometry plus one body fixed to the tip frame.
+
+    Parameters
+    ----------
+    arm : planner.robots.Arm
+        An arm with collision geometry (``arm.geometry`` an ArmGeometry with a proxy).
+    shapes : sequence of Shape
+        The object's shapes, posed in the hand (tip) frame [m] (``pose`` None), or in the base
+        frame with the hand at ``pose``.
+    name : str
+        The body's name (unique among the arm's bodies).
+    pose : array (4, 4), optional
+        The hand pose T_hand [m] at which ``shapes`` are given in the base frame: they are
+        carried as T_hand⁻¹ · T_obj (module docstring).
+    allowed : iterable of str
+        Names of arm bodies never checked against the object (besides those on the last joint,
+        which share its frame).
+    budget : int
+        Most proxy spheres fitted to the object (1 … 1000).
+
+    Returns
+    -------
+    planner.robots.Arm
+        The same chain (``arm.with_geometry``) whose geometry has the object as its last body
+        (joint n), its proxy spheres proved to contain it, and the pairs object–``allowed``
+        disabled.
+
+    Raises
+    ------
+    InvalidInput
+        An arm without geometry, no shapes or not Shape objects, a name already taken, an
+        unknown allowed body, a bad pose or budget.
+    """
+    geometry = getattr(arm, "geometry", None)
+    if not isinstance(geometry, ArmGeometry) or geometry.proxy is None:
+        raise InvalidInput("attach: the arm has no collision geometry with a sphere proxy")
+    name = as_label(name, "attach: name")
+    shapes = tuple(shapes) if isinstance(shapes, (list, tuple)) else (shapes,)
+    if not shapes or not all(isinstance(s, Shape) for s in shapes):
+        raise InvalidInput("attach: shapes must be one or more planner.collision.Shape objects")
+    if name in {b.name for b in geometry.bodies}:
+        raise InvalidInput(f"attach: the arm already has a body named {name!r}")
+    budget = check_count(budget, "attach: budget", min=1, cap=1000)
+    names = {b.name for b in geometry.bodies}
+    allowed = tuple(as_label(a, "attach: allowed body") for a in allowed)
+    unknown = [a for a in allowed if a not in names]
+    if unknown:
+        raise InvalidInput(f"attach: no arm bodies named {unknown}; bodies: {sorted(names)}")
+    carry = np.asarray(arm.tip_placement, dtype=float)
+    if pose is not None:
+        carry = carry @ np.linalg.inv(as_pose(pose, "attach: pose (the hand pose)"))
+    placed = tuple(dataclasses.replace(s, pose=carry @ s.pose) for s in shapes)
+    body = Body(name, arm.n, placed)
+    fitted = fit_proxy((body,), budget=budget)
+    index = len(geometry.bodies)
+    proxy = geometry.proxy
+    joined = SphereProxy(
+        np.concatenate([proxy.body, np.full(len(fitted), index, dtype=np.int64)]),
+        np.vstack([proxy.centers, fitted.centers]),
+        np.concatenate([proxy.radii, fitted.radii]),
+        np.concatenate([proxy.inflation, fitted.inflation]),
+        proxy.source,
+    )
+    disabled = set(geometry.disabled) | {frozenset((name, a)) for a in allowed}
+    held = ArmGeometry((*geometry.bodies, body), frozenset(disabled), joined, geometry.source)
+    return arm.with_geometry(held)
