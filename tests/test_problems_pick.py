@@ -8,6 +8,7 @@ their own motion at the via times.
 
 from __future__ import annotations
 
+import dataclasses
 import textwrap
 
 import numpy as np
@@ -222,7 +223,7 @@ def test_shipped_pick_place_grasps_and_releases_at_rest():
         assert np.linalg.norm(H[:3, :3] - T[:3, :3]) <= 1e-7
         assert np.max(np.abs(qd)) <= 1e-7 and np.max(np.abs(qdd)) <= 1e-6
     assert g.from_scene and g.name == "Can1" and "Can1" in problem.scene.names
-    assert res.failures == [] and res.rows["optimal"].metrics["collision_checked"] is False
+    assert res.failures == [] and res.rows["optimal"].metrics["collision_checked"] is True  # the planned row
 
 
 @pytest.mark.parametrize(
@@ -286,3 +287,135 @@ def test_pick_place_bad_values(tmp_path, armar):
 def test_sequence_mistakes_are_reported(tmp_path, body, phrase):
     with pytest.raises(ProblemFileError, match=phrase):
         pl.problems.load(write(tmp_path, ARMAR + body))
+
+
+# -- the planned row: planner.plan through the stops, the can carried --------------------------------
+
+
+class _Phase:
+    """An independent collision check of the problem's Panda among world objects.
+
+    Its URDF read by Pinocchio, its meshes by coal; ``objects`` [(name, shapes in the base
+    frame)], ``held`` [(Shape, placement in joint 7's frame)] on joint 7, ``skip``: object
+    names never checked against the links on joint 7 (the hand closing on them).
+    """
+
+    def __init__(self, problem, objects, held=(), skip=()):
+        import pinocchio as pin
+        from test_planning import _primitive
+
+        self.pin = pin
+        self.model = problem.arm.model
+        self.data = self.model.createData()
+        urdf = problem.arm.geometry.source
+        share = urdf.split("/example-robot-data/robots/")[0]
+        g = pin.buildGeomFromUrdf(self.model, urdf, pin.COLLISION, package_dirs=[share])
+        links = len(g.geometryObjects)
+        g.addAllCollisionPairs()
+        srdf = urdf.replace("urdf/panda.urdf", "srdf/panda.srdf")
+        with open(srdf) as fh:
+            pin.removeCollisionPairsFromXML(self.model, g, fh.read())
+        n = self.model.njoints - 1
+        on_hand = [g.geometryObjects[i].parentJoint == n for i in range(links)]
+        for name, shapes in objects:
+            for k, s in enumerate(shapes):
+                gid = g.addGeometryObject(
+                    pin.GeometryObject(
+                        f"{name}/{k}", 0, pin.SE3(s.pose[:3, :3], s.pose[:3, 3]), _primitive(s)
+                    )
+                )
+                for i in range(links):
+                    if not (on_hand[i] and name in skip):
+                        g.addCollisionPair(pin.CollisionPair(i, gid))
+        worlds = len(g.geometryObjects)
+        for k, (s, M) in enumerate(held):
+            gid = g.addGeometryObject(
+                pin.GeometryObject(f"held/{k}", n, pin.SE3(M[:3, :3], M[:3, 3]), _primitive(s))
+            )
+            for i in range(worlds):
+                if i >= links or not on_hand[i]:
+                    g.addCollisionPair(pin.CollisionPair(i, gid))
+        self.geometry, self.gdata = g, pin.GeometryData(g)
+
+    def clearance(self, Q, *, every: int = 10) -> float:
+        """0 on a contact at a row of Q, else the least distance of the pairs at every ``every``-th row."""
+        pin, best = self.pin, np.inf
+        for k, q in enumerate(Q):
+            if pin.computeCollisions(self.model, self.data, self.geometry, self.gdata, q, True):
+                return 0.0
+            if k % every == 0:
+                pin.computeDistances(self.model, self.data, self.geometry, self.gdata, q)
+                best = min(best, min(r.min_distance for r in self.gdata.distanceResults))
+        return best
+
+
+def _joint_frame(problem, q) -> np.ndarray:
+    import pinocchio as pin
+
+    model = problem.arm.model
+    data = model.createData()
+    pin.forwardKinematics(model, data, q)
+    return data.oMi[model.njoints - 1].homogeneous
+
+
+def test_shipped_pick_place_planned_row_stops_on_its_via_points():
+    res = shipped_result("panda_pick_place")  # skipped without example-robot-data
+    problem, task = res.problem, res.problem.task
+    assert res.failures == [] and "planned" in res.rows
+    traj = res.rows["planned"].traj
+    info = traj.result
+    assert info.certificate["ok"] and info.min_clearance > 0.0
+    assert res.rows["planned"].metrics["collision_checked"] is True
+    legs = info.legs
+    assert len(legs) == len(task.via) + 1
+    ends = np.array([leg["end_time"] for leg in legs])
+    q, qd, qdd = traj.at(ends)[:3]
+    for k, v in enumerate(task.via):  # every via point reached (FK), at rest
+        np.testing.assert_allclose(problem.arm.fk(q[k]), v.value, atol=1e-9)
+    np.testing.assert_allclose(problem.arm.fk(q[-1]), task.target, atol=1e-9)
+    assert np.max(np.abs(qd)) <= 1e-9 and np.max(np.abs(qdd)) <= 1e-7
+    assert [r["t"] for r in traj.info["via"]] == ends[:-1].tolist()
+
+
+def test_shipped_pick_place_is_planned_collision_free_with_the_can_carried():
+    """Coal on dense samples (5 ms; distances at every 10th), phase by phase."""
+    res = shipped_result("panda_pick_place")  # skipped without example-robot-data
+    problem, task = res.problem, res.problem.task
+    traj = res.rows["planned"].traj
+    info = traj.result
+    legs = info.legs
+    q = traj.at(np.array([leg["end_time"] for leg in legs]))[0]
+    # the independent check, phase by phase: the can in the scene, carried, left at the place
+    g = task.grasp
+    times = [v.t for v in task.via]
+    pick, place = times.index(g.t_pick), times.index(g.t_place)
+    scene = problem.scene
+    others = [(o.name, o.shapes) for o in scene.objects if o.name != g.name]
+    can = scene[g.name].shapes
+    grip = np.linalg.inv(_joint_frame(problem, q[pick]))  # the can in joint 7's frame, by Pinocchio
+    held = [(s, grip @ s.pose) for s in can]
+    release = _joint_frame(problem, q[place])
+    left = [dataclasses.replace(s, pose=release @ M) for s, M in held]
+    phases = {
+        "reach": _Phase(problem, [*others, (g.name, can)]),
+        "grasp": _Phase(problem, [*others, (g.name, can)], skip={g.name}),
+        "carry": _Phase(problem, others, held=held),
+        "release": _Phase(problem, [*others, (g.name, left)], skip={g.name}),
+    }
+    # the check sees contact: the obstacle-free optimum passes through the scene near 6.25 s
+    assert phases["carry"].clearance(res.rows["optimal"].traj.at(np.array([6.25]))[0]) == 0.0
+    for i, leg in enumerate(legs):
+        kind = "reach" if i < pick else "grasp" if i == pick else "carry" if i <= place else "release"
+        t = np.linspace(
+            leg["start_time"],
+            leg["end_time"],
+            int(np.ceil((leg["end_time"] - leg["start_time"]) / 0.005)) + 1,
+        )
+        d = phases[kind].clearance(traj.at(t)[0])
+        assert d > 0.0, f"leg {i} ({kind}) in contact on the independent check"
+        assert d >= leg["min_clearance"] - info.certificate["tol"] - 1e-6, (i, d, leg["min_clearance"])
+    # attach's placement of the can on joint 7 is the one Pinocchio gives at the grasp
+    from planner.collision import attach
+
+    body = attach(problem.arm, g.shapes, name=g.name).geometry.bodies[-1]
+    np.testing.assert_allclose(body.shapes[0].pose, held[0][1], atol=1e-8)

@@ -24,7 +24,7 @@ Rows of a follow problem: one per ``kind="follow"`` controller
 Rows of a task problem (``[[via]]`` or ``[pick_place]``, :mod:`planner.problems.tasks`):
 ``optimal``, :func:`planner.trajopt.min_jerk` through the task's via points (obstacle-free),
 and, with a ``[scene]``, ``planned``: the collision-free motion of the hook
-:func:`planner.problems.tasks.plan_task` (absent while the hook returns None). No gap: the
+:func:`planner.problems.tasks.plan_task` (absent when the hook returns None). No gap: the
 row is the optimum; ``via_error_max`` is the largest miss of a via point (module list below).
 
 Metrics of every row (:mod:`planner.metrics`):

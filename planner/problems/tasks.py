@@ -39,6 +39,7 @@ The optimizer's knots are then the fewest ≥ ``optimizer.knots`` that put both 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -319,17 +320,84 @@ def read_task(root: _Table, arm, q0, target, scene, optimizer: dict) -> Task:
 
 
 def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | None:
-    """Return the collision-free motion of the task among the scene: a HOOK for ``planner.plan``.
+    """Return the collision-free motion of the task among the scene (:func:`planner.plan` through its stops).
 
-    The hook of the collision-free planner (issue 20). The runner calls it for a task problem
-    with a ``[scene]``, after the obstacle-free ``optimal`` row (``motion``:
-    :func:`planner.trajopt.min_jerk` through ``task.via``). It is to return the motion through
-    the same via points (and stops, at the same times) certified collision-free on the exact
-    model among ``problem.scene``, with ``task.grasp.shapes`` attached to the hand between
-    ``task.grasp.t_pick`` and ``t_place`` (and a scene object removed from the world while it
-    is held, then left at the release); the runner reports it as the ``planned`` row.
+    The runner calls it for a task problem with a ``[scene]``, after the obstacle-free
+    ``optimal`` row (``motion``, not used here). The motion is :func:`planner.plan` from the
+    start through every via point of ``task.via`` as a stop (a pass-through via point of the
+    task becomes a stop: ``plan`` stops at each) to ``task.target``, each leg timed by the
+    problem's limits (the arm's velocity limits, ``a_max`` where given), so it reaches its
+    via points at its own times, recorded in ``info["via"]`` (what the runner's via error
+    reads). Each leg is certified on its own collision model:
 
-    Not filled yet: ``planner.plan`` takes neither via points nor attached objects. Returns
-    None, and the runner reports the ``optimal`` row with ``collision_checked`` False.
+    * a sequence (``[[via]]``): the scene, on every leg;
+    * a pick-and-place: before the grasp, the scene (a scene object to be grasped in it); on
+      the leg into the grasp, the same with the pairs object–hand not checked (the bodies on
+      the arm's last joint: the hand closes on it); between the grasp and the release, the
+      arm carrying the object (:func:`planner.collision.attached.attach`: exact shapes and
+      proved proxy spheres on the last joint, the pairs object–hand not checked), the object
+      removed from the scene; after the release, the object left at the place pose in the
+      scene, the pairs object–hand not checked on the leg out of the release.
+
+    Returns the ``planned`` row's trajectory, or None (no ``planned`` row) when the target
+    or a via point is a hand position without orientation (``plan`` takes configurations and
+    poses); raises what :func:`planner.plan` raises when no certified motion is found.
     """
-    return None
+    from planner.planning import plan
+    from planner.trajopt import Via
+
+    arm, scene = problem.arm, problem.scene
+    if task.target.shape == (3,) or any(v.kind == "position" for v in task.via):
+        return None  # plan's goal IK needs poses
+    via = [Via.hand(v.value, stop=True) if v.hand_kind else Via.joint(v.value, stop=True) for v in task.via]
+    scenes = [scene] * (len(via) + 1) if task.grasp is None else _grasp_scenes(arm, scene, task)
+    traj = plan(
+        arm,
+        scenes,
+        problem.q0,
+        task.target,
+        via=via,
+        v_max="arm" if problem.v_max is None else problem.v_max,
+        a_max=problem.a_max,
+        dt=problem.dt,
+    )
+    from planner.trajectory import Trajectory
+
+    info = dict(traj.info)
+    info["via"] = [{"t": leg["end_time"]} for leg in info["legs"][:-1]]
+    return Trajectory(
+        traj.t, traj.q, qd=traj.qd, qdd=traj.qdd, arm=arm, info=info, extras=traj.extras, cubic=traj.cubic
+    )
+
+
+def _grasp_scenes(arm, scene, task: Task) -> list:
+    """Return each leg's scene or CollisionModel of a pick-and-place (:func:`plan_task`)."""
+    from planner.collision import CollisionModel, Scene
+    from planner.collision.attached import attach
+
+    grasp = task.grasp
+    assert grasp is not None  # the caller's branch
+    times = [v.t for v in task.via]
+    pick, place = times.index(grasp.t_pick), times.index(grasp.t_place)
+    hand = [b.name for b in arm.geometry.bodies if b.joint == arm.n]
+    touching = {(b, grasp.name) for b in hand}
+    before = scene
+    into = Scene(scene.objects, allowed=scene.allowed | touching) if grasp.from_scene else scene
+    free = scene.without(grasp.name) if grasp.from_scene else scene
+    left = tuple(dataclasses.replace(s, pose=grasp.place @ s.pose) for s in grasp.shapes)
+    after = free.with_object(grasp.name, left)
+    out_of = Scene(after.objects, allowed=after.allowed | touching)
+    held = CollisionModel(attach(arm, grasp.shapes, name=grasp.name), free)
+    scenes = []
+    for i in range(len(task.via) + 1):  # leg i ends at via[i] (the last at the target)
+        if i < pick:
+            scenes.append(before)
+        elif i == pick:
+            scenes.append(into)
+        elif i <= place:
+            scenes.append(held)
+        elif i == place + 1:
+            scenes.append(out_of)
+        else:
+            scenes.append(after)
+    return scenes
