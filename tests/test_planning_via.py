@@ -17,7 +17,8 @@ import pytest
 from test_planning import A_MAX, panda, request, verify
 
 import planner as pl
-from planner.errors import InvalidInput
+from planner.collision import CollisionModel
+from planner.errors import InfeasibleProblem, InvalidInput
 from planner.planning.stops import common_step, join
 from planner.trajopt import Via
 from planner.trajopt.transcription import Solution
@@ -126,3 +127,13 @@ def test_via_points_the_plan_refuses_say_why():
         pl.plan(arm, scene, start, goal, a_max=A_MAX, via=Via.joint(start, stop=True))
     with pytest.raises(InvalidInput, match="one per leg"):
         pl.plan(arm, [scene], start, goal, a_max=A_MAX, via=[Via.joint(start, stop=True)])
+
+
+def test_a_via_configuration_in_collision_is_named():
+    arm = panda()
+    scene, start, goal = request("box", 1)
+    model = CollisionModel(arm, scene)
+    rng = np.random.default_rng(5)
+    hit = next(q for q in (rng.uniform(arm.lower, arm.upper) for _ in range(1000)) if model.in_collision(q))
+    with pytest.raises(InfeasibleProblem, match=r"via\[0\] configuration is in collision"):
+        pl.plan(arm, model, start, goal, a_max=A_MAX, via=[Via.joint(hit, stop=True)])

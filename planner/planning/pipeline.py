@@ -15,6 +15,10 @@
    ``cuts`` times. If it still fails, or the optimizer does, the seed's own motion — on the
    proven polyline — is timed and certified instead (``PlanInfo.status`` "fallback"). A motion
    whose certificate fails is never returned.
+
+Through via points with a stop (``via=``), stages 1–5 run for each leg between them (each on
+its own collision model when ``scene`` is a list), and the legs are joined by
+:mod:`planner.planning.stops`, each certified again as slowed onto the joined grid.
 """
 
 from __future__ import annotations
@@ -421,6 +425,8 @@ def _leg(
     """Plan one leg from q0 to ``target`` on ``model`` (the module's stages 1–5)."""
     clock = time.perf_counter()
     check_endpoint(model, q0, names[0])
+    if target.shape == (arm.n,):
+        check_endpoint(model, target, names[1])  # the message names the via point
     goals, source, candidates = goal_configurations(model, q0, target, seed=seed)
     goal_time = time.perf_counter() - clock
 

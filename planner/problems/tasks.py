@@ -344,6 +344,7 @@ def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | 
     poses); raises what :func:`planner.plan` raises when no certified motion is found.
     """
     from planner.planning import plan
+    from planner.trajectory import Trajectory
     from planner.trajopt import Via
 
     arm, scene = problem.arm, problem.scene
@@ -361,8 +362,6 @@ def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | 
         a_max=problem.a_max,
         dt=problem.dt,
     )
-    from planner.trajectory import Trajectory
-
     info = dict(traj.info)
     info["via"] = [{"t": leg["end_time"]} for leg in info["legs"][:-1]]
     return Trajectory(
