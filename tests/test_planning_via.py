@@ -14,7 +14,7 @@ import functools
 
 import numpy as np
 import pytest
-from test_planning import A_MAX, panda, request, verify
+from test_planning import A_MAX, box_plan, panda, request, verify
 
 import planner as pl
 from planner.collision import CollisionModel
@@ -29,7 +29,7 @@ def through():
     """The box problem through a configuration and a hand pose taken from its direct plan."""
     arm = panda()
     scene, start, goal = request("box", 1)
-    direct = pl.plan(arm, scene, start, goal, a_max=A_MAX)
+    direct = box_plan()  # test_planning's plan of the same problem (cached there)
     qa, qb = direct.at(np.array([0.3, 0.7]) * direct.duration)[0]
     via = [Via.joint(qa, stop=True), Via.hand(arm.fk(qb), stop=True)]
     return scene, start, goal, qa, arm.fk(qb), pl.plan(arm, scene, start, goal, a_max=A_MAX, via=via)

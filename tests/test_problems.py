@@ -53,7 +53,8 @@ def test_shipped_suite_covers_the_issue():
         assert p.arm.within_limits(p.q0)
         assert p.expect, f"{p.name} has no expectations"
         for row in p.expect:
-            assert row in {c.name for c in p.controllers} | {"optimal", "optimal-retimed", "retimed"}
+            known = {"optimal", "optimal-retimed", "retimed", "planned"}
+            assert row in {c.name for c in p.controllers} | known
 
 
 def test_base_problem_loads(tmp_path):
