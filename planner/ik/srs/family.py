@@ -40,8 +40,10 @@ def members(form, ps, lower, upper, ref, w) -> np.ndarray:
     1 − |U| ≤ FAMILY_GAP (``search.extremes``) and every branch of that elbow sign at ψ_x,
     each triple of the row with |sin(θ_mid − φ)| ≤ :data:`ALIGNED_SIN` has its outer angles
     replaced by the family member nearest (r_i, r_k): θ_i = x, θ_k = σ (s − x) wrapped
-    into [lower_k, upper_k], s = θ_i + σ θ_k of the row, σ = sign cos(θ_mid − φ). Rows whose
-    family has no member within the limits, or that are not finite, are left out.
+    into [lower_k, upper_k], s = θ_i + σ θ_k of the row, σ = sign cos(θ_mid − φ); each such
+    member is followed by the elbow's closed-form rows at both roots ψ within 1e-3 rad of ψ_x
+    of θ_i(ψ) = x (mod π: the two middle-angle signs). Rows whose family has no member within
+    the limits, or that are not finite, are left out.
 
     Parameters
     ----------

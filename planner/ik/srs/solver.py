@@ -324,7 +324,9 @@ class SrsIK:
         safeguarded Newton iteration on d/dψ (analytic first and second derivatives) from
         every local minimum, bracketed by its neighbours, the interval ends, and where the
         axes align (θ2 or θ6 = 0) the nearest member of the family θ1 + θ3 (θ5 + θ7) fixed,
-        in closed form. Raises :class:`Unreachable` when the pose has no solution within the limits.
+        in closed form; where they come within 1 − |cos θ2| ≤ 1e-6 of aligned, that member
+        built in joint space and polished onto the pose on the arm's FK (:mod:`planner.ik.srs.family`).
+        Raises :class:`Unreachable` when the pose has no solution within the limits.
 
         With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), the
         nearest solution that is also collision-free on the exact model
