@@ -61,25 +61,28 @@ def members(form, ps, lower, upper, ref, w) -> np.ndarray:
     ndarray (M, 7)
         Seeds [rad], not yet solutions: each reproduces the pose to O(|sin(θ_mid − φ)|).
     """
-    out = []
-    for px, gap, _sigma, e, t, _rho in extremes(ps.values[0]):
-        if not gap <= FAMILY_GAP:
-            continue
-        rows = form.angles(ps, np.array([[px]]), lower=lower, upper=upper)[0, 0, 4 * e : 4 * e + 4]
+    near = [(px, e, t) for px, gap, _s, e, t, _rho in extremes(ps.values[0]) if gap <= FAMILY_GAP]
+    if not near:
+        return np.zeros((0, 7))
+    at_x = form.angles(ps, np.array([[px for px, _, _ in near]]), lower=lower, upper=upper)[0]
+    out, roots = [], []
+    for (px, e, t), rows in zip(near, at_x, strict=True):
         V = ps.values[0, e]
-        for q in rows:
+        N, D = (V[5], V[6]) if t else (V[0], V[1])
+        for q in rows[4 * e : 4 * e + 4]:
             m = _projected(form, q, lower, upper, ref, w)
-            if m is None:
-                continue
-            out.append(m)
-            # and the closed form's rows where θ_i(ψ) = x (or x + π, the other shoulder or
-            # wrist sign): exact solutions where the closed form resolves ψ that finely
-            N, D = (V[5], V[6]) if t else (V[0], V[1])
-            i = 4 if t else 0
-            for psi in _roots_near(N, D, m[i], px):
-                at = form.angles(ps, np.array([[psi]]), lower=lower, upper=upper)[0, 0, 4 * e : 4 * e + 4]
-                out += [_boxed(r, lower, upper) for r in at if np.isfinite(r).all()]
-    return np.array(out).reshape(-1, 7)
+            if m is not None:
+                out.append(m)
+                # and where θ_i(ψ) = x (or x + π): the closed form's rows, exact solutions
+                # where it resolves ψ that finely
+                roots += [(psi, e) for psi in _roots_near(N, D, m[4 if t else 0], px)]
+    if roots:
+        at_r = form.angles(ps, np.array([[psi for psi, _ in roots]]), lower=lower, upper=upper)[0]
+        for (_psi, e), rows in zip(roots, at_r, strict=True):
+            out += list(rows[4 * e : 4 * e + 4])
+    Q = np.array(out).reshape(-1, 7)
+    Q = _boxed(Q[np.isfinite(Q).all(axis=1)], lower, upper)
+    return np.unique(Q, axis=0)
 
 
 def _roots_near(N, D, x: float, psi_x: float) -> list[float]:
@@ -98,9 +101,11 @@ def _roots_near(N, D, x: float, psi_x: float) -> list[float]:
     return out
 
 
-def _boxed(q: np.ndarray, lower, upper) -> np.ndarray:
-    """Return q with every angle moved to its 2π shift nearest the limits and clipped into them [rad]."""
-    return np.array([_into(float(v), lo, hi) for v, lo, hi in zip(q, lower, upper, strict=True)])
+def _boxed(Q: np.ndarray, lower, upper) -> np.ndarray:
+    """Return Q (..., 7), every angle at its 2π shift nearest the limits and clipped into them [rad]."""
+    up = lower + np.mod(Q - lower, _TWO_PI)  # in [lower, lower + 2π)
+    down = up - _TWO_PI
+    return np.clip(np.where((up > upper) & (lower - down < up - upper), down, up), lower, upper)
 
 
 def _projected(form, q, lower, upper, ref, w) -> np.ndarray | None:
@@ -126,6 +131,4 @@ def _projected(form, q, lower, upper, ref, w) -> np.ndarray | None:
 
 def _into(v: float, lo: float, hi: float) -> float:
     """Return the 2π shift of angle v nearest the interval [lo, hi], clipped into it [rad]."""
-    shifts = [v + _TWO_PI * n for n in range(-3, 4)]
-    best = min(shifts, key=lambda u: max(lo - u, u - hi, 0.0))
-    return min(max(best, lo), hi)
+    return float(_boxed(np.array([v]), np.array([lo]), np.array([hi]))[0])

@@ -55,6 +55,7 @@ _SINGULAR_BAND = 1e-2  # nearest descends on the arm's FK where _singularity(q) 
 _EXACT = 1e-14  # ... and everywhere on an arm whose misfit (SrsParams.misfit) exceeds this
 _STARTS = 12  # the most candidates _multistart descends from
 _FAMILY_TOL = 1e-12  # m and rad: ‖e‖ an aligned family's member must be polished to
+_SEED_REACH = 1e-2  # rad (weighted norm): _with_families polishes seeds at most this farther than the answer
 _REF_PATIENCE = 20  # _multistart's Newton from q_ref: iterations without halving the error before it stops
 
 
@@ -386,20 +387,28 @@ class SrsIK:
         Newton on the arm's own FK (:meth:`Polisher.polish`) and kept only when ‖e‖ ≤ 1e-12
         and :meth:`_passes` holds (within the limits, the pose reproduced); the nearest kept
         one, descended by :meth:`_refined`, replaces ``found`` when nearer in the weighted norm.
+        Seeds farther from ref than ``found`` by more than :data:`_SEED_REACH` are not polished.
         """
         q, b, psi = found
         best = float(w @ (q - ref) ** 2)
         seeds = family.members(self.form, self.form.setup(T[None]), self.lower, self.upper, ref, w)
-        moved = False
-        for seed in seeds:
+        # a seed is O(|sin θ_mid|) ≤ ~1e-3 rad from the solution it polishes onto: one farther
+        # from ref than the answer by more than _SEED_REACH is not polished
+        reach = (math.sqrt(best) + _SEED_REACH) ** 2
+        d_seed = (w * (seeds - ref) ** 2).sum(-1)
+        polished = []
+        for seed in seeds[d_seed < reach]:
             p, err = self._polisher.polish(T, seed)
-            if not err <= _FAMILY_TOL or not self._passes(T[None], p[None, None])[0, 0]:
-                continue
-            d = float(w @ (p - ref) ** 2)
-            if d < best:
-                q, best, moved = p, d, True
-        if not moved:
+            if err <= _FAMILY_TOL:
+                polished.append(p)
+        if not polished:
             return found
+        P = np.array(polished)
+        d = (w * (P - ref) ** 2).sum(-1)
+        d[~self._passes(T[None], P[None])[0]] = np.inf
+        if not d.min() < best:
+            return found
+        q = P[int(np.argmin(d))]
         p = self._refined(T, q, ref, w)
         q = q if p is None else p
         psi, b = self.arm_angle(q)
