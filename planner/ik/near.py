@@ -515,6 +515,11 @@ class NearIK:
                     seed = None
         best = None if seed is None else self._refine(T, seed, ref, w)
         if best is not None and not self._doubtful(T, best):
+            # near a limit the ideal arm's nearest can lie in another region than the arm's:
+            # the local solve from q_ref competes
+            local = self._from_ref(T, ref, w)
+            if local is not None and _dist(local, ref, w) < _dist(best, ref, w):
+                return local
             return best
         # the other seeds: the ideal arm's solutions on a grid of its redundancy parameter and at
         # its intervals' ends and middles (near the stretched elbow also at the poses of other

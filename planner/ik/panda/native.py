@@ -14,14 +14,19 @@ Illinois regula falsi (the reference bisects; both stop on a bracket below 1e-13
 the same change of sign), runs Brent's method for the hidden-window and nearest searches
 (the reference takes golden sections), stopping a hidden-window search at the first point
 of the other feasibility or where M_b, at 8 times its steeper grid slope, cannot reach 0
-over the bracket left, and skips a nearest search whose lower bound D_grid − 2·rise
-exceeds the best distance found so far. For ``nearest`` the C also prunes the scan: with
-the smallest D of a feasible point so far as an upper bound of the answer's, a cell of a
-branch whose lower bound of D (q7 exact; each joint within 0.05 rad plus the cell's bend of
-its chord, the smoothness the scan itself assumes) exceeds it is not subdivided, searched
-for hidden windows, nor has its interval ends refined, and the grid is evaluated every
-other point first, a left-out point only where some branch's cell is not pruned; of the
-candidates it keeps the eight nearest, the first that passes the answer check wins.
+over the bracket left. For ``nearest`` the C also prunes: with the smallest D of a feasible
+point so far as an upper bound of the answer's, a cell of a branch whose lower bound of D
+exceeds it is not subdivided, searched for hidden windows, nor has its interval ends
+refined, nor a nearest search over it run, and the grid is evaluated every other point
+first, a left-out point only where some branch's cell is not pruned; of the candidates it
+keeps the eight nearest, the first that passes the answer check wins. The cell's lower bound
+takes q7 exact, and, where the branch is computed at both ends, each joint within 0.05 rad
+plus the cell's bend of its chord (the smoothness the scan itself assumes), a wrapped joint's
+values taken round its turn: a chord within that pad of the wrap point may cross it, and the
+values beyond count 2π away (a joint's path from 3.3847 over the wrap to −2.8849 and back
+once hid a nearer interval behind a bound of 22 against a true 4.8). A nearest search's
+bound is the least of its bracket's cells' (the q7 term alone in a cell with an uncomputed
+end), never a guess from the grid's D.
 """
 
 from __future__ import annotations

@@ -601,11 +601,29 @@ static inline double turn(const Grid *g, int c, int b, int j) {
     return x > PI ? x - TWO_PI : x <= -PI ? x + TWO_PI : x;
 }
 
+/* the distance from r to the values a wrapped joint takes on [lo, hi] (lo ≥ base − 2π,
+ * hi < base + 4π): the part beyond its turn [base, base + 2π) appears 2π back (forward) */
+static double wrapped_gap(double r, double lo, double hi, double base) {
+    double top = base + TWO_PI, g = INFINITY;
+    double a = dmax(lo, base), b = dmin(hi, top);
+    if (a <= b) g = r < a ? a - r : r > b ? r - b : 0.0;
+    if (lo < base) {
+        a = lo + TWO_PI;
+        g = dmin(g, r < a ? a - r : r > top ? r - top : 0.0);
+    }
+    if (hi >= top) {
+        b = hi - TWO_PI;
+        g = dmin(g, r < base ? base - r : r > b ? r - b : 0.0);
+    }
+    return g;
+}
+
 /* A lower bound of D_b over cell c (points c, c + 1) under the scan's own smoothness
  * assumption: q7 = t exactly; where branch b is computed at both ends, each joint within
  * pad = smooth + (the cell's bend, as bend() reads it) of its chord (a cell whose joints bend
- * more is subdivided, so its bend is in pad); a joint whose chord leaves its range's turn is
- * not bounded. */
+ * more is subdivided, so its bend is in pad), a wrapped joint's values taken round its turn
+ * (a chord within pad of the wrap point may cross it: the values beyond appear 2π away). A
+ * joint whose chord leaves its range's turn is not bounded. */
 static double cell_bound(const double *prm, const Grid *g, int c, int b, const Bound *B) {
     const double *qr = B->qr, *wt = B->wt;
     double skip = -prm[PRM_SKIP], t0 = g->t[c], t1 = g->t[c + 1];
@@ -625,11 +643,20 @@ static double cell_bound(const double *prm, const Grid *g, int c, int b, const B
     for (int j = 0; j < 6; j++) {
         double a = x0[j], e = a + d[j], base = prm[PRM_LO + j] - prm[PRM_WEPS];
         if (j != 1 && (e < base || e >= base + TWO_PI)) continue;
-        double lo = dmin(a, e) - pad, hi = dmax(a, e) + pad;
-        double gj = qr[j] < lo ? lo - qr[j] : qr[j] > hi ? qr[j] - hi : 0.0;
+        double lo = dmin(a, e) - pad, hi = dmax(a, e) + pad, gj;
+        if (j == 1) gj = qr[j] < lo ? lo - qr[j] : qr[j] > hi ? qr[j] - hi : 0.0;
+        else gj = wrapped_gap(qr[j], lo, hi, base);
         lb += wt[j] * gj * gj;
     }
     return lb;
+}
+
+/* the smallest cell_bound of branch b over cells c0 … c1 − 1 (a lower bound of D_b over
+ * [t_c0, t_c1] under the same assumption; 0 without a cell) */
+static double cells_bound(const double *prm, const Grid *g, int c0, int c1, int b, const Bound *B) {
+    double lb = INFINITY;
+    for (int c = c0 < 0 ? 0 : c0; c < c1 && c + 1 < g->n; c++) lb = dmin(lb, cell_bound(prm, g, c, b, B));
+    return lb < INFINITY ? lb : 0.0;
 }
 
 /* cell c of branch b cannot hold a point nearer than the best so far */
@@ -1457,15 +1484,33 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
                 if (prm[PRM_ELBOW] > 0.0 && free_nearest(prm, &P, T, defect, g->t[i], br, qr, wt, x))
                     consider(&best, dist2(x, qr, wt), g->t[i], br, x);
             }
-            /* grid point i − 1 is a local minimum of D along the branch */
+            /* at grid point c = i − 1 inside an interval: a local minimum of D along the
+             * branch is searched over its two cells; a run's first (last) point that is not
+             * one, over the partial cell back to (on to) the interval's end, where the branch
+             * may turn faster than the grid resolves (a reach end moves its joints as √) */
             int c = i - 1;
-            if (c >= 0 && isfinite(dcur) && dcur <= dprev && dcur <= dnext) {
+            if (c >= 0 && isfinite(dcur)) {
                 double th = g->t[c];
                 while (kk < niv && iv[2 * kk + 1] < th) kk++;
                 if (kk < niv && iv[2 * kk] <= th && iv[2 * kk + 1] > iv[2 * kk]) {
-                    double lo = dmax(iv[2 * kk], g->t[c > 0 ? c - 1 : 0]);
-                    double hi = dmin(iv[2 * kk + 1], g->t[c + 1 < M ? c + 1 : M - 1]);
-                    if (hi > lo) {
+                    double s0 = iv[2 * kk], s1 = iv[2 * kk + 1], lo[2], hi[2], lb[2];
+                    int n_new = 0;
+                    if (dcur <= dprev && dcur <= dnext) {
+                        lo[0] = dmax(s0, g->t[c > 0 ? c - 1 : 0]);
+                        hi[0] = dmin(s1, g->t[c + 1 < M ? c + 1 : M - 1]);
+                        lb[0] = cells_bound(prm, g, lo[0] < th ? c - 1 : c, hi[0] > th ? c + 1 : c, br, &bound);
+                        n_new = hi[0] > lo[0];
+                    } else {
+                        if (!isfinite(dprev) && s0 < th) {
+                            lo[n_new] = s0, hi[n_new] = th;
+                            lb[n_new++] = cells_bound(prm, g, c - 1, c, br, &bound);
+                        }
+                        if (!isfinite(dnext) && th < s1) {
+                            lo[n_new] = th, hi[n_new] = s1;
+                            lb[n_new++] = cells_bound(prm, g, c, c + 1, br, &bound);
+                        }
+                    }
+                    for (int k = 0; k < n_new; k++) {
                         if (ns == cap) {
                             cap = cap ? 2 * cap : 32;
                             Search *p = realloc(ss, (size_t)cap * sizeof(Search));
@@ -1475,15 +1520,13 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
                             }
                             ss = p;
                         }
-                        double rise = 0.0;
-                        if (isfinite(dprev)) rise = dmax(rise, dprev - dcur);
-                        if (isfinite(dnext)) rise = dmax(rise, dnext - dcur);
-                        ss[ns].bound = dcur - 2.0 * rise - 1e-12 * (1.0 + dcur);
-                        ss[ns].a = lo;
-                        ss[ns].b = hi;
+                        ss[ns].bound = lb[k] * (1.0 - 1e-9) - 1e-12;
+                        ss[ns].a = lo[k];
+                        ss[ns].b = hi[k];
                         ss[ns].br = br;
                         ns++;
                     }
+                    if (status) break;
                 }
             }
             dprev = dcur;
@@ -1493,7 +1536,8 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
     if (status == 0) {
         qsort(ss, ns, sizeof(Search), cmp_search);
         for (int i = 0; i < ns; i++) {
-            if (ss[i].bound > best.d) break; /* sorted by bound: no later search can win */
+            /* sorted by a lower bound of D over the bracket: no later search can win */
+            if (ss[i].bound > best.d) break;
             double x[7];
             double t = golden_dist(prm, &P, ss[i].a, ss[i].b, ss[i].br, qr, wt);
             double d = dist_at(prm, &P, t, ss[i].br, qr, wt, x);

@@ -271,11 +271,14 @@ class PandaIK:
 
         D_b(q7) = Σ w_j (q_b,j(q7) − q_ref,j)² is minimized over each branch's intervals:
         interval ends and every local minimum on the q7 grid, refined by golden-section
-        search over its two grid cells (to ~1e-9 rad in q7). The solutions at
+        search over its two grid cells (to ~1e-9 rad in q7), and the partial cell between an
+        interval's end and its first (last) grid point when that point is not one (near a
+        reach or limit event a branch can turn within a cell). The solutions at
         q7 = q_ref,7 bound the minimum, U, and D ≥ w_7 (q7 − q_ref,7)² confines the search to
         |q7 − q_ref,7| ≤ √(U / w_7). Raises :class:`Unreachable` when there is no solution.
-        (Compiled, Brent's method replaces the golden sections, and a search whose lower
-        bound D_grid − 2·rise exceeds the best distance found so far is skipped.)
+        (Compiled, Brent's method replaces the golden sections, and a search whose bracket's
+        cell lower bound of D exceeds the best distance found so far is skipped: see
+        :mod:`planner.ik.panda.native`.)
 
         ``margin`` [rad] ≥ 0 keeps every joint at least that far inside its limits: the
         same search with every range shrunk by ``margin`` at both ends; when no solution
@@ -410,22 +413,28 @@ class PandaIK:
                     row = self._free_nearest(T, R7, P7, float(sc.theta[k]), b, q_ref, wts)
                     if row is not None:
                         cands.append((float(np.sum(wts * (row - q_ref) ** 2)), float(sc.theta[k]), b, row))
-        # local minima of D along each branch inside an interval, searched over their two cells
+        # local minima of D along each branch inside an interval, searched over their two
+        # cells; a run's first (last) grid point that is not one, over the partial cell back to
+        # (on to) the interval's end, where the branch may turn faster than the grid resolves
         starts, ends, brs = [], [], []
         inf = np.full((1, N_BRANCHES), np.inf)
         Dl = np.concatenate([inf, D[:-1]])
         Dr = np.concatenate([D[1:], inf])
         loc = np.isfinite(D) & (D <= Dl) & (D <= Dr)
-        for i, b in zip(*np.nonzero(loc), strict=True):
-            iv = next((iv for iv in sc.branch_intervals[b] if iv[0] <= sc.theta[i] <= iv[1]), None)
-            if iv is None or iv[1] <= iv[0]:
-                continue
-            a = max(iv[0], sc.theta[max(i - 1, 0)])
-            c = min(iv[1], sc.theta[min(i + 1, sc.theta.size - 1)])
-            if c > a:
-                starts.append(a)
-                ends.append(c)
-                brs.append(b)
+        first = np.isfinite(D) & ~loc & ~np.isfinite(Dl)
+        last = np.isfinite(D) & ~loc & ~np.isfinite(Dr)
+        theta, top = sc.theta, sc.theta.size - 1
+        for mask, side in ((loc, 0), (first, -1), (last, 1)):
+            for i, b in zip(*np.nonzero(mask), strict=True):
+                iv = next((iv for iv in sc.branch_intervals[b] if iv[0] <= theta[i] <= iv[1]), None)
+                if iv is None or iv[1] <= iv[0]:
+                    continue
+                a = max(iv[0], theta[max(i - 1, 0)]) if side <= 0 else theta[i]
+                c = min(iv[1], theta[min(i + 1, top)]) if side >= 0 else theta[i]
+                if c > a:
+                    starts.append(a)
+                    ends.append(c)
+                    brs.append(b)
         if starts:
             t, q = self._golden_min(R7, P7, np.array(starts), np.array(ends), np.array(brs), q_ref, wts)
             for k in range(t.size):
