@@ -11,10 +11,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
 
-from planner._checks import MAX_MAGNITUDE, as_matrix, as_pose, as_vector, check_number
+from planner._checks import (
+    MAX_MAGNITUDE,
+    MAX_PER_INTERVAL,
+    as_matrix,
+    as_pose,
+    as_vector,
+    check_count,
+    check_number,
+    show,
+)
 from planner.errors import InvalidInput, Unreachable
 from planner.ik.panda import native
 from planner.ik.panda.closed_form import (
@@ -158,8 +168,8 @@ class PandaIK:
                 return rows
             if k <= -3:
                 return self._verified(T, rows, "solve")  # raises SolverError with the details
-            as_pose(T, "T")  # k = −1: not a rigid transform; as_pose says why
-        T = as_pose(T, "T")
+            as_pose(T, "T", bound=MAX_MAGNITUDE)  # k = −1: not a rigid transform; as_pose says why
+        T = as_pose(T, "T", bound=MAX_MAGNITUDE)
         t = check_number(q7, "q7 [rad]")
         if c is not None:
             k, rows = c.solve(np.ascontiguousarray(T), t, -1.0)
@@ -173,7 +183,7 @@ class PandaIK:
         ``q[i, b]`` is branch b for pose i at q7s[i]; ``ok[i, b]`` says it exists, is within
         the limits and reproduces the pose; where not ok, q is NaN.
         """
-        Ts = as_matrix(Ts, (-1, 4, 4), "Ts")
+        Ts = as_matrix(Ts, (-1, 4, 4), "Ts", bound=MAX_MAGNITUDE)
         t = as_vector(q7s, Ts.shape[0], "q7s")
         _check_rigid(Ts)
         if self._c is not None:
@@ -192,7 +202,7 @@ class PandaIK:
 
         The NumPy reference, :func:`planner.ik.panda.intervals.scan`.
         """
-        T = as_pose(T, "T")
+        T = as_pose(T, "T", bound=MAX_MAGNITUDE)
         R7, P7 = flange(self.params, T)
         return scan(self.params, R7, P7, window=window, n_grid=n_grid)
 
@@ -227,7 +237,7 @@ class PandaIK:
         if self._c is not None and _plain(T, (4, 4)):  # C tests T as as_pose does
             per = self._c.scan(T, float(self.lower[6]), float(self.upper[6]), N_GRID, pose_tol=_POSE_TOL)
         if per is None:
-            per = self._branch_intervals(as_pose(T, "T"))
+            per = self._branch_intervals(as_pose(T, "T", bound=MAX_MAGNITUDE))
         if branch is None:
             return merge_intervals([iv for ivs in per for iv in ivs])
         return list(per[int(branch)])
@@ -235,22 +245,20 @@ class PandaIK:
     def solve_all(self, T, *, per_interval: int = 9, collision=None) -> np.ndarray:
         """Feasible solutions spread over every interval of every branch: (m, 7).
 
-        ``per_interval`` evenly spaced q7 per interval and branch, both ends included.
-        Raises :class:`Unreachable` when the pose has no solution within the limits.
+        ``per_interval`` (1 … MAX_PER_INTERVAL = 10 000) evenly spaced q7 per interval and
+        branch, both ends included. Raises :class:`Unreachable` when the pose has no solution
+        within the limits.
 
         With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), the
         same over the collision-free intervals, every row checked on the exact model
         (:func:`planner.ik.collision_free.solve_all`).
         """
+        count = check_count(per_interval, "per_interval", min=1, cap=MAX_PER_INTERVAL)
         if collision is not None:
             from planner.ik.collision_free import solve_all
 
-            return solve_all(self, T, collision, per_interval=per_interval)
-        if isinstance(per_interval, bool) or not isinstance(per_interval, (int, np.integer)):
-            raise InvalidInput(f"per_interval must be an integer ≥ 1, got {per_interval!r}")
-        if per_interval < 1:
-            raise InvalidInput(f"per_interval must be an integer ≥ 1, got {per_interval!r}")
-        T = as_pose(T, "T")
+            return solve_all(self, T, collision, per_interval=count)
+        T = as_pose(T, "T", bound=MAX_MAGNITUDE)
         per = self._branch_intervals(T)
         if not any(per):
             raise Unreachable(self.why_unreachable(T))
@@ -258,7 +266,7 @@ class PandaIK:
         out = []
         for b, ivs in enumerate(per):
             for lo, hi in ivs:
-                t = np.linspace(lo, hi, int(per_interval)) if hi > lo else np.array([lo])
+                t = np.linspace(lo, hi, count) if hi > lo else np.array([lo])
                 q, M = self._evaluate(R7, P7, t)
                 out.append(q[M[:, b] >= 0, b])
         Q = self._split(np.clip(np.concatenate(out), self.lower, self.upper), None, T)
@@ -294,7 +302,14 @@ class PandaIK:
             extra = {"margin": margin} if margin else {}
             return nearest(self, T, q_ref, collision, weights=weights, **extra)
         c = self._c
-        if c is not None and weights is None and margin == 0.0 and _plain(T, (4, 4)) and _plain(q_ref, (7,)):
+        if (
+            c is not None
+            and weights is None
+            and type(margin) is float
+            and margin == 0.0
+            and _plain(T, (4, 4))
+            and _plain(q_ref, (7,))
+        ):
             # one call: C tests T and q_ref as as_pose and check_q do (else they run and say why)
             status, q, _, _ = c.nearest(T, q_ref, None, N_GRID, pose_tol=_POSE_TOL, q_bound=MAX_MAGNITUDE)
             if status == 0:
@@ -303,12 +318,12 @@ class PandaIK:
                 raise Unreachable(self.why_unreachable(T))
             if status == 3:  # no candidate passed the check: the NumPy search's, else SolverError
                 return self._checked_nearest(T, q_ref, None)
-        T = as_pose(T, "T")
+        T = as_pose(T, "T", bound=MAX_MAGNITUDE)
         q_ref = self.arm.check_q(q_ref, "q_ref")
         wts = None if weights is None else as_vector(weights, 7, "weights")
         if wts is not None and (np.any(wts < 0) or not np.any(wts > 0)):
             raise InvalidInput("weights must be ≥ 0 with at least one > 0")
-        if margin != 0.0:
+        if type(margin) not in (int, float) or margin != 0:  # anything but a plain 0: checked
             try:
                 return self._shrunk(margin)._checked_nearest(T, q_ref, wts)
             except Unreachable:
@@ -329,15 +344,16 @@ class PandaIK:
 
     def _shrunk(self, margin) -> PandaIK:
         """Return this solver with every joint range shrunk by ``margin`` rad at both ends (cached)."""
-        try:
-            m = float(margin)
-        except (TypeError, ValueError):
+        real = isinstance(margin, numbers.Real) and not isinstance(margin, (bool, np.bool_))
+        try:  # a real number (not a bool, an array or a string) within float range
+            m = float(margin) if real else math.nan
+        except OverflowError:
             m = math.nan
         half = 0.5 * float(np.min(self.upper - self.lower))
-        if isinstance(margin, bool) or not (0.0 <= m < half):
+        if not (0.0 <= m < half):
             raise InvalidInput(
                 f"margin must be an angle in [0, {half:.4f}) rad (half the narrowest joint range), "
-                f"got {margin!r}"
+                f"got {show(margin)}"
             )
         if m not in self._inner:
             p = dataclasses.replace(self.params, lower=self.lower + m, upper=self.upper - m)
@@ -559,7 +575,7 @@ class PandaIK:
 
     def why_unreachable(self, T) -> str:
         """Return a sentence saying why T has no solution: out of reach, or which joint limits."""
-        T = as_pose(T, "T")
+        T = as_pose(T, "T", bound=MAX_MAGNITUDE)
         p = self.params
         R7, P7 = flange(p, T)
         t = np.linspace(p.lower[6], p.upper[6], 2001)
@@ -591,9 +607,20 @@ class PandaIK:
 def _plain(x, shape: tuple[int, ...]) -> bool:
     """Return whether x is a C-contiguous float64 ndarray of this shape.
 
-    The compiled fast paths take such an x as is.
+    The compiled fast paths take such an x as is. A pose (4, 4) must also have its
+    translation within ±MAX_MAGNITUDE [m] (NaN: not plain), as ``as_pose(T, bound=...)``
+    requires: the C tests the rest.
     """
-    return type(x) is np.ndarray and x.shape == shape and x.dtype == np.float64 and x.flags.c_contiguous
+    if type(x) is not np.ndarray or x.shape != shape or x.dtype != np.float64 or not x.flags.c_contiguous:
+        return False
+    if shape != (4, 4):
+        return True
+    # x.item(k): the flat entry k as a Python float (no view, no list): x[0, 3], x[1, 3], x[2, 3]
+    return (
+        abs(x.item(3)) <= MAX_MAGNITUDE
+        and abs(x.item(7)) <= MAX_MAGNITUDE
+        and abs(x.item(11)) <= MAX_MAGNITUDE
+    )
 
 
 def _unique(rows: np.ndarray) -> np.ndarray:
