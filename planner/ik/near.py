@@ -495,7 +495,9 @@ class NearIK:
 
         The ideal arm's global nearest (``options`` as its solver takes them, e.g. ``margin``)
         polished on the arm, then the descent along the arm's own solutions to the locally
-        nearest one (:meth:`planner.ik.polish.Polisher.descend`). Where that fails the check
+        nearest one (:meth:`planner.ik.polish.Polisher.descend`), against the local solve from
+        q_ref (near a limit the ideal arm's nearest can lie in another region than the arm's:
+        the nearer of the two is returned). Where that fails the check
         (the ideal answer's counterpart lies outside the limits, or the ideal arm has none:
         near its reach, an SRS pose is moved just within it), or lies near a singular
         configuration or within the stretched elbow's band (:meth:`_doubtful`), more seeds
