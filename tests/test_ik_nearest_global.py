@@ -82,10 +82,11 @@ def panda_window_found(ik, T, q) -> bool:
     return any(lo <= q[6] <= hi for b in own for lo, hi in ik.intervals(T, branch=b))
 
 
-def check_global(arm, ik, case, lo: float, hi: float, n: int, *, usable=None) -> None:
+def check_global(arm, ik, case, lo: float, hi: float, n: int, *, usable=None, tol=None) -> None:
     """Check nearest's answer against q and the dense scan of the parameter over [lo, hi].
 
-    ``usable(ik, T, q)`` False skips the example (a known defect pinned by its own test).
+    ``usable(ik, T, q)`` False skips the example (a known defect pinned by its own test);
+    ``tol(q)`` [rad] replaces the 1e-9 of both comparisons (ill-conditioned configurations).
     """
     u, edge, noise = case
     q = configuration(arm, u, edge)
@@ -97,9 +98,9 @@ def check_global(arm, ik, case, lo: float, hi: float, n: int, *, usable=None) ->
     F = arm.fk(s)
     assert np.abs(F[:3, 3] - T[:3, 3]).max() < 1e-9 and np.abs(F[:3, :3] - T[:3, :3]).max() < 1e-9
     assert np.all(s >= arm.lower) and np.all(s <= arm.upper)
-    d = float(np.linalg.norm(s - q_ref))
-    assert d <= float(np.linalg.norm(q - q_ref)) + 1e-9, (q.tolist(), q_ref.tolist())
-    assert d <= dense_min(ik, T, q_ref, lo, hi, n) + 1e-9, (q.tolist(), q_ref.tolist())
+    d, eps = float(np.linalg.norm(s - q_ref)), 1e-9 if tol is None else tol(q)
+    assert d <= float(np.linalg.norm(q - q_ref)) + eps, (q.tolist(), q_ref.tolist())
+    assert d <= dense_min(ik, T, q_ref, lo, hi, n) + eps, (q.tolist(), q_ref.tolist())
 
 
 # -- the Panda: q7 ----------------------------------------------------------------------------------
@@ -211,8 +212,17 @@ def armar_usable(ik, T, q) -> bool:
     return not (q[3] < 1e-2 and at_limit)
 
 
+def armar_tol(q) -> float:
+    """Return 1e-9 + 2e-15 / sin²θ4 [rad].
+
+    Near the stretched elbow the closed form's θ3 and θ5 lose precision as 1/sin²θ4 (measured:
+    1.3e-9 from q at θ4 = 1e-3, 4.6e-9 at 5e-4); that is the answer's accuracy, not a miss.
+    """
+    return 1e-9 + 2e-15 / max(math.sin(q[3]) ** 2, 1e-12)
+
+
 def armar_check(arm, ik, case, n=4001):
-    check_global(arm, ik, case, arm.lower[0], arm.upper[0], n, usable=armar_usable)
+    check_global(arm, ik, case, arm.lower[0], arm.upper[0], n, usable=armar_usable, tol=armar_tol)
 
 
 @pytest.mark.xfail(strict=True, reason="open: the seed's θ1 is a one-point interval the search misses")
