@@ -27,7 +27,7 @@ from planner.collision import Scene, Shape
 from planner.collision.model import CollisionModel
 from planner.collision.scene import SceneObject
 from planner.control import MultiReferential
-from planner.control.damper import Damper, check_damper, displacements, pair_keys, sphere_weights
+from planner.control.damper import BRAKE_RATE, Damper, check_damper, displacements, pair_keys, sphere_weights
 from planner.control.qp_rows import RowsQP
 from planner.errors import InfeasibleProblem, InvalidInput
 
@@ -104,6 +104,19 @@ def _moving(cm) -> np.ndarray:
 
 
 # -- the rows ---------------------------------------------------------------------------------------
+def _damper_rhs(d, Jv, *, xi=0.3, d_i=0.08, d_s=0.01, dt=0.01):
+    """The rows' right-hand side written out: min(0, (1 − λdt) J θ̇ + λdt · v*(d) dt).
+
+    v*(d) = −ξ u/(1 − u|u|³), u = (d − d_s)/(d_i − d_s).
+    """
+    lam = min(1.0, BRAKE_RATE * dt)
+    u = (d - d_s) / (d_i - d_s)
+    return np.minimum(0.0, (1 - lam) * Jv - lam * xi * dt * u / (1 - u * np.abs(u) ** 3))
+
+
+WIDE = np.full(7, 10.0)  # a box that implies no row
+
+
 def test_rows_are_the_linearized_damper_of_the_near_pairs_and_keep_zero_feasible():
     """At a configuration near the shelf: every near proxy pair's damper row, J by central differences."""
     arm, cm = _panda(), _shelf()
@@ -112,12 +125,15 @@ def test_rows_are_the_linearized_damper_of_the_near_pairs_and_keep_zero_feasible
     xi, d_i, d_s, per_pair = check_damper(0.3, 0.08, 0.01, 10_000)  # no per-pair cut: every near pair
     damper = Damper(cm, xi=xi, d_influence=d_i, d_safe=d_s, rows_per_pair=per_pair, dt=0.01)
     damper.start(q)
-    A, b = damper.rows(q)
+    A, b = damper.rows(q, np.zeros(arm.n), -WIDE, WIDE)
     d, J = cm.signed_distances(q)
     moving = _moving(cm)
     near = np.flatnonzero((d < d_i) & moving)
+    expected = _damper_rhs(d[near], 0.0)
+    # rows the box implies (a J of zeros, or b → −∞ at d_i) are left out
+    live = expected > -np.abs(J[near]) @ WIDE
+    near, expected = near[live], expected[live]
     assert near.size >= 5 and b.size == near.size
-    expected = np.minimum(0.0, -xi * 0.01 * (d[near] - d_s) / (d_i - d_s))
     order = np.argsort(b)
     np.testing.assert_allclose(np.sort(b), np.sort(expected), rtol=1e-12, atol=1e-15)
     assert np.all(b <= 0.0)  # Δθ = 0 satisfies every row
@@ -133,20 +149,52 @@ def test_rows_are_the_linearized_damper_of_the_near_pairs_and_keep_zero_feasible
     np.testing.assert_allclose(rows_by_b, fd_by_b, atol=1e-6)
 
 
+def test_the_rows_bound_the_change_of_the_approach_speed_and_drop_what_the_box_implies():
+    """With a last step θ̇: b = (1 − λdt) J θ̇ + λdt v*(d) dt (capped); rows the box implies are left out.
+
+    A pair just inside d_i (v* → −∞ there) gets no binding row however fast it approaches.
+    """
+    arm, cm = _panda(), _shelf()
+    q = NEAR_SHELF
+    rng = np.random.default_rng(5)
+    v = rng.normal(scale=0.01, size=arm.n)  # [rad per step]
+    damper = Damper(cm, xi=0.3, d_influence=0.08, d_safe=0.01, rows_per_pair=10_000, dt=0.0025)  # λdt = 1/4
+    damper.start(q)
+    d, J = cm.signed_distances(q)
+    near = np.flatnonzero((d < 0.08) & _moving(cm))
+    want = _damper_rhs(d[near], J[near] @ v, dt=0.0025)
+    assert np.count_nonzero(want != _damper_rhs(d[near], 0.0, dt=0.0025)) > near.size // 2  # θ̇ counts
+    _, b = damper.rows(q, v, -WIDE, WIDE)
+    wide = want > -np.abs(J[near]) @ WIDE
+    np.testing.assert_allclose(np.sort(b), np.sort(want[wide]), rtol=1e-10, atol=1e-15)
+    box = np.full(arm.n, 0.004)
+    floor = np.minimum(J[near] * -box, J[near] * box).sum(axis=1)
+    A, b = damper.rows(q, v, -box, box)
+    kept = want > floor
+    assert 0 < kept.sum() < near.size
+    np.testing.assert_allclose(np.sort(b), np.sort(want[kept]), rtol=1e-10, atol=1e-15)
+    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=arm.n))) * box
+    for row, rhs in zip(J[near][~kept], want[~kept], strict=True):  # the box implies the dropped rows
+        assert (corners @ row).min() >= rhs - 1e-15
+    edge = _damper_rhs(np.array([0.08 - 1e-9]), np.array([-0.01]))  # 1 m/s approach at d_i − 1 nm: no bound
+    assert edge[0] < -1e2
+
+
 def test_the_rows_keep_the_nearest_pairs_of_each_exact_pair():
     _arm, cm = _panda(), _shelf()
     q = NEAR_SHELF
     damper = Damper(cm, xi=0.3, d_influence=0.08, d_safe=0.01, rows_per_pair=2, dt=0.01)
     damper.start(q)
-    A, b = damper.rows(q)
-    d, _ = cm.signed_distances(q)
+    A, b = damper.rows(q, np.zeros(7), -WIDE, WIDE)
+    d, J = cm.signed_distances(q)
     exact = np.array([p.pair for p in cm.proxy_pairs])
     moving = _moving(cm)
     want = []
     for e in np.unique(exact[(d < 0.08) & moving]):
         mine = np.flatnonzero((exact == e) & (d < 0.08) & moving)
         want += list(mine[np.argsort(d[mine])][:2])
-    expected = np.minimum(0.0, -0.3 * 0.01 * (d[want] - 0.01) / 0.07)
+    expected = _damper_rhs(d[want], 0.0)
+    expected = expected[expected > -np.abs(J[want]) @ WIDE]
     np.testing.assert_allclose(np.sort(b), np.sort(expected), rtol=1e-12, atol=1e-15)
 
 
@@ -257,7 +305,7 @@ def test_rollouts_with_rows_stay_within_the_limits(shelf_reaches):
 def test_a_step_that_is_not_proven_is_halved_then_the_rollout_stops(monkeypatch):
     """Without rows (patched out) the QP drives the hand into the shelf: the proofs refuse it."""
     arm, cm = _panda(), _shelf()
-    monkeypatch.setattr(Damper, "rows", lambda self, theta: (np.zeros((0, arm.n)), np.zeros(0)))
+    monkeypatch.setattr(Damper, "rows", lambda self, *args: (np.zeros((0, arm.n)), np.zeros(0)))
     ctrl = MultiReferential(arm, "cartesian", projection="qp", go="smooth", collision=cm)
     traj = ctrl.reach(READY, arm.position(SHELF_GOAL), steps=800)
     record = traj.info["collision"]

@@ -171,34 +171,72 @@ def _hoap_ball(offset: float):
     return arm, CollisionModel(arm, Scene({"ball": Shape.sphere(0.012, pose=pose)}))
 
 
+def _segment_contacts(model, q: np.ndarray, points: int = 10) -> int:
+    """Samples of q (N, n) and ``points`` − 1 points inside each straight segment in contact (exact model)."""
+    s = np.arange(points)[:, None, None] / points
+    inner = (q[:-1][None] + s * np.diff(q, axis=0)[None]).reshape(-1, q.shape[1])
+    return int(np.count_nonzero(model.in_collision_batch(np.vstack([inner, q[-1:]]))))
+
+
+def _gaps_in_dt(arm, model, mode, q0, target, seconds, dts=(0.01, 0.005, 0.0025), **options):
+    """The collision gap of smooth-GO rollouts with rows (rates a = 8, b = 3 /s) at each dt.
+
+    Each rollout converges with no contact on the exact model (resampled between the samples),
+    within its limits, and its optimum is certified free. Returns (gaps, optima's J).
+    """
+    gaps, optima = [], []
+    for dt in dts:
+        ctrl = MultiReferential(
+            arm, mode, dt=dt, alpha_rate=8.0, beta_rate=3.0, go="smooth", projection="qp",
+            collision=model, **options,
+        )  # fmt: skip
+        traj = ctrl.reach(q0, target, steps=int(round(seconds / dt)))
+        assert traj.info["converged"] and traj.info["collision"]["active_steps"] > 0
+        assert _segment_contacts(model, traj.q) == 0
+        assert np.all(traj.q >= arm.lower) and np.all(traj.q <= arm.upper)
+        res = collision_gap(traj, arm, model, knots=20)
+        assert res.certificate.ok and res.j_optimal <= res.j_controller
+        gaps.append(res.gap)
+        optima.append(res.j_optimal)
+    return np.array(gaps), np.array(optima)
+
+
 @pytest.mark.slow
-def test_the_gap_among_obstacles_converges_in_dt_where_the_controller_is_smooth():
+def test_the_gap_among_obstacles_converges_in_dt():
     """Gaps at dt = 0.01, 0.005, 0.0025 s, smooth GO, rates a = 8, b = 3 /s (test_gap_convergence).
 
-    With the ball 15 cm away the rows in the QP (the self pairs') hold no step: the gap converges
-    and is the obstacle-free gap at every dt (measured 27.5, 27.6, 27.9). With the ball 3 cm from
-    the path the rows engage and the optimum's J converges (measured 0.907, 0.889, 0.887 m²/s⁵),
-    while the controller's own J grows about as 1/dt (gap 281, 489, 1334): an engaging inequality
-    row puts a kink in the velocity, a step in the acceleration (as the step GO signal does).
+    With the ball 15 cm away the rows in the QP (the self pairs') hold no step: the gap is the
+    obstacle-free gap at every dt (measured 27.5, 27.6, 27.9). With the ball 3 cm from the path
+    the rows engage: their bound on the pair's acceleration (planner.control.damper) keeps the
+    velocity continuous, and the gap converges as the obstacle-free one does (measured 276, 249,
+    255, while velocity-level rows kinked the velocity: 281, 489, 1334, about 1/dt). The
+    optimum's J converges either way (measured 0.907, 0.889, 0.881 m²/s⁵).
     """
-    gaps, optima = {}, {}
-    for offset in (0.15, 0.03):
-        arm, model = _hoap_ball(offset)
-        gaps[offset], optima[offset] = [], []
-        for dt in (0.01, 0.005, 0.0025):
-            ctrl = MultiReferential(
-                arm, "hybrid-jla", dt=dt, alpha_rate=8.0, beta_rate=3.0, go="smooth",
-                projection="qp", collision=model,
-            )  # fmt: skip
-            traj = ctrl.reach(HOAP_Q0, HOAP_TARGET, steps=int(round(6.0 / dt)))
-            assert traj.info["converged"]
-            res = collision_gap(traj, arm, model, knots=20)
-            assert res.certificate.ok and res.j_optimal <= res.j_controller
-            assert traj.info["collision"]["active_steps"] > 0  # rows in the QP (self pairs, the ball)
-            if offset == 0.15:
-                assert res.gap == pytest.approx(optimality_gap(traj, arm, knots=20).gap, rel=1e-4)
-            gaps[offset].append(res.gap)
-            optima[offset].append(res.j_optimal)
-    far, near = np.array(gaps[0.15]), np.array(optima[0.03])
+    arm, model = _hoap_ball(0.15)
+    far, _ = _gaps_in_dt(arm, model, "hybrid-jla", HOAP_Q0, HOAP_TARGET, 6.0)
+    for dt, gap in zip((0.01, 0.005, 0.0025), far, strict=True):
+        ctrl = MultiReferential(arm, "hybrid-jla", dt=dt, alpha_rate=8.0, beta_rate=3.0, go="smooth")
+        free = ctrl.reach(HOAP_Q0, HOAP_TARGET, steps=int(round(6.0 / dt)))
+        assert gap == pytest.approx(optimality_gap(free, arm, knots=20).gap, rel=1e-3)
     assert abs(far[-1] / far[0] - 1) < 0.15 and abs(far[-1] / far[1] - 1) < 0.05
-    assert abs(near[-1] / near[0] - 1) < 0.05 and abs(near[-1] / near[1] - 1) < 0.02
+    arm, model = _hoap_ball(0.03)
+    near, optima = _gaps_in_dt(arm, model, "hybrid-jla", HOAP_Q0, HOAP_TARGET, 6.0)
+    assert abs(optima[-1] / optima[0] - 1) < 0.05 and abs(optima[-1] / optima[1] - 1) < 0.02
+    assert abs(near[-1] / near[0] - 1) < 0.15 and abs(near[-1] / near[1] - 1) < 0.05
+
+
+@pytest.mark.slow
+def test_the_shelf_gap_converges_in_dt():
+    """The shelf's cartesian reach (panda_shelf: go_time 0.5 s) at dt = 0.01, 0.005, 0.0025 s.
+
+    Velocity-level rows jumped joint 7's velocity to its bound in one step at every dt: gap 242,
+    2061, 14370 (about 1/dt³). With the rows on the acceleration the gap stays bounded and the
+    ratio of successive gaps goes to 1 (measured 81.4, 103.9, 106.5; the optimum's J 12.30,
+    12.37, 12.33 m²/s⁵).
+    """
+    problem = load_shipped("panda_shelf")
+    arm, model = problem.arm, CollisionModel(problem.arm, problem.scene)
+    q0, target = problem.q0, problem.target
+    gaps, _ = _gaps_in_dt(arm, model, "cartesian", q0, target, 4.0, go_time=0.5)
+    assert gaps.max() / gaps.min() < 1.6  # was ×60
+    assert abs(gaps[-1] / gaps[-2] - 1) < 0.1  # was ×7

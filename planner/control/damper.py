@@ -1,19 +1,31 @@
 """Velocity-damper rows for the projection QP, and the proof that each step stays free.
 
-**The rows** (Faverjon & Tournassoud 1987). For each proxy pair p of a
+**The rows** (Faverjon & Tournassoud 1987, engaged smoothly). For each proxy pair p of a
 :class:`~planner.collision.model.CollisionModel` whose signed distance d_p(θ) [m] is below the
 influence distance d_i, with its exact Jacobian J_p = ∂d_p/∂θ (1, n)
-(:meth:`~planner.collision.model.CollisionModel.signed_distances`), the step Δθ = θ_{t+1} − θ_t
-of the projection satisfies the damper ḋ ≥ −ξ (d − d_s)/(d_i − d_s), linearized at θ_t and
-written per step (ḋ dt ≈ J_p Δθ):
+(:meth:`~planner.collision.model.CollisionModel.signed_distances`), the damper's approach speed
 
-    J_p Δθ ≥ b_p = min(0, −ξ dt (d_p − d_s) / (d_i − d_s))          [m per step]
+    v*(d) = −ξ u / (1 − u|u|³),   u = (d − d_s) / (d_i − d_s)           [m/s]
 
-with ξ [m/s] the approach speed allowed at d_i and d_s [m] the safety distance. The cap at 0
-is where d_p < d_s: the damper would ask the pair to separate (b_p > 0), which Δθ = 0 does not
-satisfy; capped, the row asks only that the pair does not approach, so that **Δθ = 0 satisfies
-every row** and, with θ_t within the limits, every bound (0 ∈ [lb, ub]): the QP is always
-feasible. At most ``rows_per_pair`` rows per exact pair are kept (its nearest proxy pairs).
+(ξ [m/s], d_s [m] the safety distance: v* is the damper proper −ξ u to 1 % for u < 0.31, and
+v* → −∞ smoothly as d → d_i) bounds the pair's acceleration, not its speed:
+d̈ ≥ λ (v*(d) − ḋ), λ = :data:`BRAKE_RATE` [1/s]. Written per step
+(ḋ dt ≈ J_p Δθ, the last step θ̇_t = θ_t − θ_{t−1} for ḋ_t dt) that is the row
+
+    J_p Δθ ≥ b_p = min(0, (1 − λdt) J_p θ̇_t + λdt · v*(d_p) dt)      [m per step]
+
+(λdt capped at 1: at dt ≥ 1/λ the row is the velocity damper ḋ ≥ v*, as in the paper; at finer
+steps it bounds the acceleration). **The velocity stays continuous as dt → 0.** A
+row bounds Δθ − θ̇_t = O(dt²) (an acceleration), so no step jumps the velocity; it becomes
+binding only where the free acceleration crosses its bound, and since v* → −∞ at d_i a pair
+entering the influence zone at any speed does not bind at once (a velocity-level row
+ḋ ≥ −ξ (d − d_s)/(d_i − d_s) would, at ḋ < −ξ, jump the velocity in one step; one that engages
+from inactive would kink it). λ ≥ 4 ξ/(d_i − d_s) damps the approach to d_s. The cap at 0 is
+where the damper would ask the pair to separate (b_p > 0), which Δθ = 0 does not satisfy;
+capped, the row asks only that the pair does not approach, so that
+**Δθ = 0 satisfies every row** and, with θ_t within the limits, every bound (0 ∈ [lb, ub]): the
+QP is always feasible. At most ``rows_per_pair`` rows per exact pair are kept (its nearest proxy
+pairs), and a row the QP's box already implies (b_p ≤ min over the box of J_p Δθ) is left out.
 
 **The broadphase by travel.** A proxy pair's distance changes no faster than its spheres move:
 a world pair d = φ(c_s) − r_s is 1-Lipschitz in the centre c_s, a self pair
@@ -63,9 +75,10 @@ __all__ = [
     "DEFAULT_D_SAFE",
     "DEFAULT_ROWS_PER_PAIR",
     "HALVINGS",
+    "BRAKE_RATE",
 ]
 
-#: [m/s] ξ: the approach speed the damper allows at the influence distance.
+#: [m/s] ξ: the damper's approach speed ξ (d − d_s)/(d_i − d_s) (away from d_i; module docstring).
 DEFAULT_XI = 0.3
 #: [m] d_i: proxy pairs closer than this get a row.
 DEFAULT_D_INFLUENCE = 0.08
@@ -73,6 +86,9 @@ DEFAULT_D_INFLUENCE = 0.08
 DEFAULT_D_SAFE = 0.01
 #: Rows kept per exact pair (its nearest proxy pairs).
 DEFAULT_ROWS_PER_PAIR = 3
+#: [1/s] λ: a near pair's acceleration bound is λ (v*(d) − ḋ) (module docstring); ≥ 4ξ/(d_i − d_s)
+#: (17 /s for the defaults), so that the approach to d_s is damped; 1/λ = 10 ms, the default dt.
+BRAKE_RATE = 100.0
 #: Times a step that is not proven free is halved before the controller stops.
 HALVINGS = 4
 
@@ -205,7 +221,10 @@ class Damper:
         arm = model.arm
         self.margin = float(model.margin)
         self.xi, self.d_i, self.d_s, self.rows_per_pair = xi, d_influence, d_safe, rows_per_pair
-        self.gain = xi * dt / (d_influence - d_safe)  # b = −gain (d − d_s), per step
+        self.lag = min(1.0, BRAKE_RATE * dt)  # λ dt
+        self.keep = 1.0 - self.lag
+        self.gain = self.lag * xi * dt  # λdt · ξ dt: b's damper part is gain · v*(d)/ξ
+        self.inv_span = 1.0 / (d_influence - d_safe)
         if weights is None:
             weights = (
                 sphere_weights(arm),
@@ -280,9 +299,13 @@ class Damper:
         d, J = self._evaluate(q0, idx)
         self._store(idx, d, J, self.acc[self.key[idx]])
 
-    def rows(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def rows(
+        self, theta: np.ndarray, velocity: np.ndarray, lb: np.ndarray, ub: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Return the damper rows (A (R, n), b (R,)) at θ_t: A Δθ ≥ b (module docstring).
 
+        ``velocity`` (n,) is the last step θ̇_t = θ_t − θ_{t−1} [rad per step]; ``lb``, ``ub`` (n,)
+        the QP's box on Δθ: a row the box implies (b ≤ min over the box of J_p Δθ) is left out.
         The pairs that may be within d_i at θ_t are those evaluated there (by the last
         :meth:`admit`, or :meth:`start`); after a perturbation, the ones it brought in range
         are evaluated first.
@@ -307,12 +330,24 @@ class Damper:
                 starts = np.flatnonzero(new)
                 rank = np.arange(e.size) - starts[np.cumsum(new) - 1]
                 near = near[rank < self.rows_per_pair]
-        b = d[near] - self.d_s
-        b *= -self.gain
+        A = self.current_J[near]
+        dn = d[near]
+        # b = (1 − λdt) J θ̇_t + λdt · v*(d) dt, capped at 0
+        u = dn - self.d_s
+        u *= self.inv_span
+        b = u * np.abs(u) ** 3
+        b -= 1.0
+        np.divide(u, b, out=b)  # v*(d)/ξ = −u/(1 − u|u|³)
+        b *= self.gain
+        b += self.keep * (A @ velocity)
         np.minimum(b, 0.0, out=b)
+        floor = _sum(np.minimum(A * lb, A * ub), axis=1)  # min of J_p Δθ over the box
         self.active_steps += 1
-        self.max_rows = max(self.max_rows, int(near.size))
-        return self.current_J[near], b
+        live = b > floor
+        if not live.all():
+            A, b = A[live], b[live]
+        self.max_rows = max(self.max_rows, int(b.size))
+        return A, b
 
     def admit(self, theta: np.ndarray, step: np.ndarray) -> bool:
         """Prove the segment θ_t → θ_t + Δθ free on the exact model; if so, take it (the state moves).

@@ -32,10 +32,11 @@ The same VITEs in seconds are r̈ = a(−ṙ + G b(r_T − r)) with a = α/dt, b
 
 Collision rows. With ``collision=cm`` (a :class:`~planner.collision.model.CollisionModel`
 of the arm) and ``projection="qp"``, the QP also holds, for each proxy pair within the
-influence distance d_i, Faverjon & Tournassoud's velocity damper linearized through the
-pair's exact Jacobian, J_p Δθ ≥ min(0, −ξ dt (d_p − d_s)/(d_i − d_s))
-(:mod:`planner.control.damper`; capped at 0 so that Δθ = 0 always satisfies the rows and the
-bounds). Each step is proven free on the exact model over the straight segment to the next
+influence distance d_i, Faverjon & Tournassoud's velocity damper v*(d) = −ξ (d − d_s)/(d_i − d)
+linearized through the pair's exact Jacobian and engaged at the acceleration level,
+J_p Δθ ≥ min(0, (1 − λdt) J_p θ̇_t + λdt · v*(d_p) dt) (:mod:`planner.control.damper`: the
+velocity stays continuous as dt → 0; capped at 0 so that Δθ = 0 always satisfies the rows and
+the bounds). Each step is proven free on the exact model over the straight segment to the next
 sample before it is taken (a travel bound on the proxy pairs, coal's distances where the
 proxy cannot decide); a step that is not proven is halved, and after
 :data:`~planner.control.damper.HALVINGS` halvings, or when the QP has no verified answer, the
@@ -240,7 +241,7 @@ class MultiReferential:
         ``projection="qp"`` and a solver of :data:`planner.control.qp_rows.ROW_SOLVERS`
         ("daqp", "quadprog"): the closed-form projection has no inequality rows and is refused.
     xi : float, optional
-        ξ [m/s], the approach speed allowed at ``d_influence`` (default
+        ξ [m/s], the approach speed allowed halfway between ``d_safe`` and ``d_influence`` (default
         :data:`~planner.control.damper.DEFAULT_XI` = 0.3 m/s).
     d_influence : float, optional
         d_i [m]: proxy pairs closer than this get a row (default 0.08 m).
@@ -584,15 +585,18 @@ class _Projection:
             if mode == "joint":
                 self.wth_qp = np.ones(n)
 
-    def step(self, J: np.ndarray, e: np.ndarray, d: np.ndarray, theta: np.ndarray, ratio) -> np.ndarray:
+    def step(
+        self, J: np.ndarray, e: np.ndarray, d: np.ndarray, theta: np.ndarray, ratio, *, velocity=None
+    ) -> np.ndarray:
         """Return Δθ (n,) of eq. 10.
 
         For the hand proposal e (m,), the joint proposal d (n,), the Jacobian J
-        (m, n) at θ and eq. 12's ratios (n,) (``hybrid-jla``; else None).
+        (m, n) at θ and eq. 12's ratios (n,) (``hybrid-jla``; else None); ``velocity`` (n,): the
+        last step θ̇_t, which the collision rows need.
         """
         if self.qp is None:
             return self._closed_form(J, e, d, ratio)
-        return self._qp_step(self.qp, J, e, d, theta, ratio)
+        return self._qp_step(self.qp, J, e, d, theta, ratio, velocity)
 
     def _closed_form(self, J, e, d, ratio) -> np.ndarray:
         if self.mode == "joint":
@@ -607,7 +611,7 @@ class _Projection:
                 step = step * (1.0 / excess)
         return step
 
-    def _qp_step(self, qp, J, e, d, theta, ratio) -> np.ndarray:
+    def _qp_step(self, qp, J, e, d, theta, ratio, velocity) -> np.ndarray:
         if self.jla:
             self.wth_qp = self.w_x / np.maximum(ratio, _JLA_FLOOR * self.gamma)
         joint = self.zeros_n if self.mode == "cartesian" else d
@@ -617,7 +621,7 @@ class _Projection:
             np.maximum(lb, -self.vstep, out=lb)
             np.minimum(ub, self.vstep, out=ub)
         if self.damper is not None:
-            A, b = self.damper.rows(theta)
+            A, b = self.damper.rows(theta, velocity, lb, ub)
             if b.size and self.rows_qp is not None:
                 return self.rows_qp.solve(P, c, lb, ub, A, b)
         return qp._step(P, c, lb, ub)
@@ -716,7 +720,7 @@ class _Rollout:
         damper = self.projection.damper
         assert damper is not None
         try:
-            step = self.projection.step(J, e, d, self.theta, ratio)
+            step = self.projection.step(J, e, d, self.theta, ratio, velocity=self.thetadot)
         except SolverError as exc:
             self.stop_reason = f"step {k}: {exc}"
             return False
