@@ -189,12 +189,14 @@ def test_the_rows_keep_the_nearest_pairs_of_each_exact_pair():
     d, J = cm.signed_distances(q)
     exact = np.array([p.pair for p in cm.proxy_pairs])
     moving = _moving(cm)
+    rhs = np.full(d.size, -np.inf)
+    rhs[d < 0.08] = _damper_rhs(d[d < 0.08], 0.0)
+    live = (d < 0.08) & moving & (rhs > -np.abs(J) @ WIDE)  # rows the box does not imply
     want = []
-    for e in np.unique(exact[(d < 0.08) & moving]):
-        mine = np.flatnonzero((exact == e) & (d < 0.08) & moving)
+    for e in np.unique(exact[live]):
+        mine = np.flatnonzero((exact == e) & live)
         want += list(mine[np.argsort(d[mine])][:2])
-    expected = _damper_rhs(d[want], 0.0)
-    expected = expected[expected > -np.abs(J[want]) @ WIDE]
+    expected = rhs[want]
     np.testing.assert_allclose(np.sort(b), np.sort(expected), rtol=1e-12, atol=1e-15)
 
 

@@ -24,8 +24,9 @@ from inactive would kink it). λ ≥ 4 ξ/(d_i − d_s) damps the approach to d_
 where the damper would ask the pair to separate (b_p > 0), which Δθ = 0 does not satisfy;
 capped, the row asks only that the pair does not approach, so that
 **Δθ = 0 satisfies every row** and, with θ_t within the limits, every bound (0 ∈ [lb, ub]): the
-QP is always feasible. At most ``rows_per_pair`` rows per exact pair are kept (its nearest proxy
-pairs), and a row the QP's box already implies (b_p ≤ min over the box of J_p Δθ) is left out.
+QP is always feasible. A row the QP's box already implies (b_p ≤ min over the box of J_p Δθ) is
+left out, and of the others at most ``rows_per_pair`` per exact pair are kept (its nearest proxy
+pairs).
 
 **The broadphase by travel.** A proxy pair's distance changes no faster than its spheres move:
 a world pair d = φ(c_s) − r_s is 1-Lipschitz in the centre c_s, a self pair
@@ -320,32 +321,38 @@ class Damper:
         near = np.flatnonzero(d < self.d_i)  # positions in the current set
         if near.size == 0:
             return _NO_ROWS, _NO_RHS
+        self.active_steps += 1
+        A = self.current_J[near]
+        # b = (1 − λdt) J θ̇_t + λdt · v*(d) dt, capped at 0; v*(d)/ξ = −u/(1 − u|u|³)
+        u = d[near]
+        u -= self.d_s
+        u *= self.inv_span
+        b = u * u
+        b *= b
+        np.copysign(b, u, out=b)
+        b -= 1.0
+        np.divide(u, b, out=b)
+        b *= self.gain
+        if self.keep:
+            b += self.keep * (A @ velocity)
+        np.minimum(b, 0.0, out=b)
+        # min over the box of J_p Δθ = J_p c − |J_p| r, c and r the box's centre and half-widths
+        floor = A @ (0.5 * (lb + ub))
+        floor -= np.abs(A) @ (0.5 * (ub - lb))
+        live = np.flatnonzero(b > floor)
+        if live.size < near.size:
+            near, A, b = near[live], A[live], b[live]
         if near.size > self.rows_per_pair:
             e = self.exact_of[self.current[near]]
             if np.bincount(e).max() > self.rows_per_pair:  # keep the nearest of each exact pair
                 order = np.lexsort((d[near], e))
-                near, e = near[order], e[order]
+                e = e[order]
                 new = np.empty(e.size, dtype=bool)
                 new[0], new[1:] = True, e[1:] != e[:-1]
                 starts = np.flatnonzero(new)
                 rank = np.arange(e.size) - starts[np.cumsum(new) - 1]
-                near = near[rank < self.rows_per_pair]
-        A = self.current_J[near]
-        dn = d[near]
-        # b = (1 − λdt) J θ̇_t + λdt · v*(d) dt, capped at 0
-        u = dn - self.d_s
-        u *= self.inv_span
-        b = u * np.abs(u) ** 3
-        b -= 1.0
-        np.divide(u, b, out=b)  # v*(d)/ξ = −u/(1 − u|u|³)
-        b *= self.gain
-        b += self.keep * (A @ velocity)
-        np.minimum(b, 0.0, out=b)
-        floor = _sum(np.minimum(A * lb, A * ub), axis=1)  # min of J_p Δθ over the box
-        self.active_steps += 1
-        live = b > floor
-        if not live.all():
-            A, b = A[live], b[live]
+                keep = order[rank < self.rows_per_pair]
+                A, b = A[keep], b[keep]
         self.max_rows = max(self.max_rows, int(b.size))
         return A, b
 
