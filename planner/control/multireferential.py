@@ -673,7 +673,14 @@ class _Rollout:
         """Step from sample 0 until the stop rule holds (``stop``) or ``steps`` are done.
 
         With collision rows, also until a step cannot be taken safely (:meth:`_guarded_move`).
+        The loop runs inside one :func:`~planner._silence.silenced` block, so that the native
+        solves of each step are inner uses of it (a counter, not a redirection of the streams).
         """
+        with silenced():
+            self._steps(stop)
+
+    def _steps(self, stop: bool) -> None:
+        """Run the loop of :meth:`run`."""
         times, clock = self.times, time.perf_counter
         damper = self.projection.damper
         if damper is not None:
