@@ -40,7 +40,8 @@ row, proxy-pair evaluations per step, exact distances measured) and the status.
 Second table: where the time of a step with rows goes, from a second rollout with the same
 targets whose ``Damper.rows`` (the rows), ``RowsQP.solve`` (the QP with rows, verified) and
 ``Damper.admit`` (the proof of the step) are wrapped by a timer: median and mean per call,
-calls (the wrapping adds ~1 µs per call).
+calls, and the median CPU time of a call (``time.thread_time``: less inflated by other jobs; the
+wrapping adds ~1 µs per call).
 
 Prints Markdown tables (copied to benchmarks/control_collision.md).
 """
@@ -190,14 +191,16 @@ def _pink(arm, cm, targets, steps: int) -> dict | None:
 
 
 def _breakdown(arm, cm, targets, steps: int) -> dict:
-    """Median and mean wall time [µs] and calls of the rows, the QP with rows and the proof."""
+    """Median and mean wall time, median CPU time [µs] and calls of the rows, the QP and the proof."""
     spent: dict[str, list[float]] = {"Damper.rows": [], "RowsQP.solve": [], "Damper.admit": []}
+    cpu: dict[str, list[float]] = {name: [] for name in spent}
     originals = {"Damper.rows": Damper.rows, "RowsQP.solve": RowsQP.solve, "Damper.admit": Damper.admit}
 
     def timed(name, fn):
         def wrapper(*args, **kwargs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             out = fn(*args, **kwargs)
+            cpu[name].append(time.thread_time() - c0)
             spent[name].append(time.perf_counter() - t0)
             return out
 
@@ -210,7 +213,11 @@ def _breakdown(arm, cm, targets, steps: int) -> dict:
         _run(arm, cm, targets, steps, True)
     finally:
         Damper.rows, RowsQP.solve, Damper.admit = originals.values()  # type: ignore[method-assign]
-    return {k: (np.median(v) * 1e6, np.mean(v) * 1e6, len(v)) for k, v in spent.items() if v}
+    return {
+        k: (np.median(v) * 1e6, np.mean(v) * 1e6, np.median(cpu[k]) * 1e6, len(v))
+        for k, v in spent.items()
+        if v
+    }
 
 
 def main() -> None:
@@ -254,10 +261,10 @@ def main() -> None:
             f"| {r['status']} |"
         )
     print(f"\nmedian ratio rows / no rows: {rows[0]['median'] / rows[1]['median']:.2f}\n")
-    print("| part of a step with rows | median [µs] | mean [µs] | calls |")
-    print("|---|---:|---:|---:|")
-    for name, (median, mean, calls) in _breakdown(arm, cm, targets, args.steps).items():
-        print(f"| {name} | {median:.1f} | {mean:.1f} | {calls} |")
+    print("| part of a step with rows | median [µs] | mean [µs] | CPU median [µs] | calls |")
+    print("|---|---:|---:|---:|---:|")
+    for name, (median, mean, cpu, calls) in _breakdown(arm, cm, targets, args.steps).items():
+        print(f"| {name} | {median:.1f} | {mean:.1f} | {cpu:.1f} | {calls} |")
 
 
 if __name__ == "__main__":
