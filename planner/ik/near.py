@@ -495,7 +495,9 @@ class NearIK:
 
         The ideal arm's global nearest (``options`` as its solver takes them, e.g. ``margin``)
         polished on the arm, then the descent along the arm's own solutions to the locally
-        nearest one (:meth:`planner.ik.polish.Polisher.descend`). Where that fails the check
+        nearest one (:meth:`planner.ik.polish.Polisher.descend`), against the local solve from
+        q_ref (near a limit the ideal arm's nearest can lie in another region than the arm's:
+        the nearer of the two is returned). Where that fails the check
         (the ideal answer's counterpart lies outside the limits, or the ideal arm has none:
         near its reach, an SRS pose is moved just within it), or lies near a singular
         configuration or within the stretched elbow's band (:meth:`_doubtful`), more seeds
@@ -527,6 +529,11 @@ class NearIK:
                     seed = None
         best = None if seed is None else self._refine(T, seed, ref, w)
         if best is not None and not self._doubtful(T, best):
+            # near a limit the ideal arm's nearest can lie in another region than the arm's:
+            # the local solve from q_ref competes
+            local = self._from_ref(T, ref, w)
+            if local is not None and _dist(local, ref, w) < _dist(best, ref, w):
+                return local
             return best
         # the other seeds: the ideal arm's solutions on a grid of its redundancy parameter and at
         # its intervals' ends and middles (near the stretched elbow also at the poses of other
