@@ -27,7 +27,7 @@ from planner._checks import (
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.interval_sets import merge_intervals
 from planner.ik.polish import Polisher
-from planner.ik.srs import search
+from planner.ik.srs import family, search
 from planner.ik.srs.arm_angle import BRANCHES, TAU_MARGIN, ArmAngleForm, rotation
 from planner.ik.srs.intervals import LIMIT_TOL, assemble, feasible_cells
 from planner.ik.srs.native import compiled_for
@@ -54,6 +54,8 @@ _MOVED = 1e-9  # rad: a descent that moves a joint farther than this re-reads th
 _SINGULAR_BAND = 1e-2  # nearest descends on the arm's FK where _singularity(q) is below this ...
 _EXACT = 1e-14  # ... and everywhere on an arm whose misfit (SrsParams.misfit) exceeds this
 _STARTS = 12  # the most candidates _multistart descends from
+_FAMILY_TOL = 1e-12  # m and rad: ‖e‖ an aligned family's member must be polished to
+_SEED_REACH = 1e-2  # rad (weighted norm): _with_families polishes seeds at most this farther than the answer
 _REF_PATIENCE = 20  # _multistart's Newton from q_ref: iterations without halving the error before it stops
 
 
@@ -323,7 +325,9 @@ class SrsIK:
         safeguarded Newton iteration on d/dψ (analytic first and second derivatives) from
         every local minimum, bracketed by its neighbours, the interval ends, and where the
         axes align (θ2 or θ6 = 0) the nearest member of the family θ1 + θ3 (θ5 + θ7) fixed,
-        in closed form. Raises :class:`Unreachable` when the pose has no solution within the limits.
+        in closed form; where they come within 1 − |cos θ2| ≤ 1e-6 of aligned, that member
+        built in joint space and polished onto the pose on the arm's FK (:mod:`planner.ik.srs.family`).
+        Raises :class:`Unreachable` when the pose has no solution within the limits.
 
         With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), the
         nearest solution that is also collision-free on the exact model
@@ -355,17 +359,60 @@ class SrsIK:
         q, b, psi = self._closed_nearest(T, ref, w, window=window)
         if window is not None:
             return q, b, psi
+        found = self._descended(T, ref, w, (q, b, psi))
+        if self._near[0] <= search.FAMILY_GAP:
+            return self._with_families(T, ref, w, found)
+        return found
+
+    def _descended(self, T, ref, w, first):
+        """(q, b, ψ): the closed form's answer ``first`` descended on the FK as :meth:`_nearest` says."""
+        q, b, psi = first
         if self._inexact:
             if self._near[0] <= search.FAMILY_GAP:
-                return self._multistart(T, ref, w, (q, b, psi))
+                return self._multistart(T, ref, w, first)
         elif self._singularity(q) >= _SINGULAR_BAND:
-            return q, b, psi
+            return first
         p = self._refined(T, q, ref, w)
         if p is None:
-            return q, b, psi
+            return first
         if float(np.abs(p - q).max()) > _MOVED:
             psi, b = self.arm_angle(p)
         return p, b, psi
+
+    def _with_families(self, T, ref, w, found):
+        """(q, b, ψ): ``found`` or, when nearer ref, a solution polished from an aligned family's member.
+
+        The seeds of :func:`planner.ik.srs.family.members` (the member nearest ref of every
+        family θ_i + σ θ_k = s the pose comes within FAMILY_GAP of) are each polished by
+        Newton on the arm's own FK (:meth:`Polisher.polish`) and kept only when ‖e‖ ≤ 1e-12
+        and :meth:`_passes` holds (within the limits, the pose reproduced); the nearest kept
+        one, descended by :meth:`_refined`, replaces ``found`` when nearer in the weighted norm.
+        Seeds farther from ref than ``found`` by more than :data:`_SEED_REACH` are not polished.
+        """
+        q, b, psi = found
+        best = float(w @ (q - ref) ** 2)
+        seeds = family.members(self.form, self.form.setup(T[None]), self.lower, self.upper, ref, w)
+        # a seed is O(|sin θ_mid|) ≤ ~1e-3 rad from the solution it polishes onto: one farther
+        # from ref than the answer by more than _SEED_REACH is not polished
+        reach = (math.sqrt(best) + _SEED_REACH) ** 2
+        d_seed = (w * (seeds - ref) ** 2).sum(-1)
+        polished = []
+        for seed in seeds[d_seed < reach]:
+            p, err = self._polisher.polish(T, seed)
+            if err <= _FAMILY_TOL:
+                polished.append(p)
+        if not polished:
+            return found
+        P = np.array(polished)
+        d = (w * (P - ref) ** 2).sum(-1)
+        d[~self._passes(T[None], P[None])[0]] = np.inf
+        if not d.min() < best:
+            return found
+        q = P[int(np.argmin(d))]
+        p = self._refined(T, q, ref, w)
+        q = q if p is None else p
+        psi, b = self.arm_angle(q)
+        return q, b, psi
 
     def _refined(self, T, q, ref, w) -> np.ndarray | None:
         """Return q polished and descended toward ref on the arm's FK, or None when that is no nearer.
