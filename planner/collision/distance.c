@@ -69,6 +69,7 @@ typedef struct {
     const double *hull_points;   /* × 3: the vertices of each mesh's convex hull, in the shape's frame */
     const int *exact_support;    /* E × 5: side a's supports a0 … a1 − 1, side b's b0 … b1 − 1, convex:
                                     1 when each side is one exact convex solid (a contact is provable) */
+    const double *sphere_reach;  /* S: ‖c_s − C‖ + r_s, C the centre of the ball holding its body's spheres */
 } Model;
 
 /* The workspace: offsets into one buffer of doubles. */
@@ -633,11 +634,21 @@ static double pair_distance(const Model *m, const Work *w, int i, double *J, lon
         d = point_distance(m, b, x, gl) - m->sphere_radius[a];
         mat_vec(T, gl, g);
     }
-    if (J)
+    if (J) { /* the columns of J_c(src) as kinematics computes them (the same rounding), here:
+                the subsets and the per-pair rows need no J_c of every sphere */
+        double c[3] = {w->c[src], w->c[S + src], w->c[2 * S + src]};
         for (int j = lo; j < hi; j++) {
-            const double *Jx = w->Jc + (long)(3 * j) * S;
-            J[j * stride] = sign * (g[0] * Jx[src] + g[1] * Jx[S + src] + g[2] * Jx[2 * S + src]);
+            const double *wj = w->w + 3 * j, *oj = w->o + 3 * j;
+            double col[3] = {wj[0], wj[1], wj[2]};
+            if (m->revolute[j]) {
+                double r[3] = {c[0] - oj[0], c[1] - oj[1], c[2] - oj[2]};
+                col[0] = wj[1] * r[2] - wj[2] * r[1];
+                col[1] = wj[2] * r[0] - wj[0] * r[2];
+                col[2] = wj[0] * r[1] - wj[1] * r[0];
+            }
+            J[j * stride] = sign * (g[0] * col[0] + g[1] * col[1] + g[2] * col[2]);
         }
+    }
     return d;
 }
 
@@ -649,13 +660,101 @@ int cd_distances(const Model *m, const double *q, int count, const int *idx, dou
     if (bad_q(m->n, q))
         return -1;
     Work w = layout(m, buf);
-    kinematics(m, q, &w, J != NULL, 0);
+    kinematics(m, q, &w, J != NULL && !idx, 0);
     if (!idx) {
         all_pairs(m, &w, d, J);
         return 0;
     }
     for (int k = 0; k < count; k++)
         d[k] = pair_distance(m, &w, idx[k], J ? J + k : NULL, count);
+    return 0;
+}
+
+#define BOUND_SLACK 1e-9 /* [m] a bound must beat the least so far by this (rounding) to skip */
+
+/* The least proxy distance of exact pair e, clipped at far: min(far, min_i d_i), with *arg the
+   first proxy pair i attaining it where that is below far (−1 otherwise). Broad phase on the
+   ball (C_a, R_a) that holds side a's spheres, every sphere s within reach_s = ‖c_s − C_a‖ + r_s
+   of C_a: for a world pair, d_i ≥ φ_k(C_a) − reach_s (φ_k is 1-Lipschitz); for a self pair,
+   d_i ≥ ‖c_s − C_b‖ − R_b − r_s, (C_b, R_b) the ball of side b. A block whose bound is ≥ far,
+   or a sphere whose bound is above min(least so far, far), is skipped (by BOUND_SLACK: the
+   rounding of the bound never skips a row that would count). */
+static double block_minimum(const Model *m, Work *w, int e, double far, int *arg)
+{
+    const int *B = m->exact_block + 5 * e;
+    const double *ball = m->exact_ball + 8 * e;
+    int S = m->n_spheres, a0 = B[1], a1 = B[2], b0 = B[3], b1 = B[4], row = m->exact_proxy[e];
+    int ja = m->sphere_joint[a0];
+    double least = far, Ca[3];
+    *arg = -1;
+    place(w->R + 9 * ja, w->p + 3 * ja, ball, Ca);
+    if (!B[0]) {
+        int nk = b1 - b0;
+        double phi[nk > 0 ? nk : 1], low = INFINITY;
+        for (int k = b0; k < b1; k++) {
+            const double *T = solid_frame(m, w, k);
+            double rel[3] = {Ca[0] - T[9], Ca[1] - T[10], Ca[2] - T[11]}, x[3];
+            mat_t_vec(T, rel, x);
+            phi[k - b0] = point_distance(m, k, x, NULL);
+            low = phi[k - b0] < low ? phi[k - b0] : low;
+        }
+        if (low - ball[3] >= far + BOUND_SLACK)
+            return far;
+        for (int s = a0; s < a1; s++)
+            for (int k = b0; k < b1; k++, row++) {
+                if (phi[k - b0] - m->sphere_reach[s] > least + BOUND_SLACK)
+                    continue;
+                double d = pair_distance(m, w, row, NULL, 0);
+                if (d < least) {
+                    least = d;
+                    *arg = row;
+                }
+            }
+        return least;
+    }
+    int count = b1 - b0, jb = m->sphere_joint[b0];
+    const double *cx = w->c, *cy = w->c + S, *cz = w->c + 2 * S, *rad = m->sphere_radius;
+    const double *bx = cx + b0, *by = cy + b0, *bz = cz + b0, *rb = rad + b0;
+    double Cb[3], *ds = w->phi;
+    place(w->R + 9 * jb, w->p + 3 * jb, ball + 4, Cb);
+    double gap[3] = {Ca[0] - Cb[0], Ca[1] - Cb[1], Ca[2] - Cb[2]};
+    if (sqrt(gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]) - ball[3] - ball[7] >= far + BOUND_SLACK)
+        return far;
+    for (int s = a0; s < a1; s++, row += count) {
+        double sx = cx[s], sy = cy[s], sz = cz[s], rs = rad[s];
+        double ux = sx - Cb[0], uy = sy - Cb[1], uz = sz - Cb[2];
+        if (sqrt(ux * ux + uy * uy + uz * uz) - ball[7] - rs > least + BOUND_SLACK)
+            continue;
+        for (int t = 0; t < count; t++) { /* as self_block (the same rounding) */
+            double vx = sx - bx[t], vy = sy - by[t], vz = sz - bz[t];
+            ds[t] = sqrt(vx * vx + vy * vy + vz * vz) - rs - rb[t];
+        }
+        for (int t = 0; t < count; t++)
+            if (ds[t] < least) {
+                least = ds[t];
+                *arg = row + t;
+            }
+    }
+    return least;
+}
+
+/* Per exact pair e (E of them): d[e] = min(far, the least proxy distance of its pairs),
+   arg[e] = the first proxy pair attaining it where that is below far (−1 otherwise) and, when
+   J, row e of J (E × n, column-major: J[j·E + e], zeroed by the caller) = that proxy pair's
+   Jacobian row (pair_distance; 0 where arg is −1). Returns 0, or −1 when q is not finite or
+   beyond MAX_MAGNITUDE. */
+int cd_pair_distances(const Model *m, const double *q, double far, double *d, double *J, int *arg, double *buf)
+{
+    if (bad_q(m->n, q))
+        return -1;
+    Work w = layout(m, buf);
+    int E = m->n_exact;
+    kinematics(m, q, &w, 0, 0);
+    for (int e = 0; e < E; e++) {
+        d[e] = block_minimum(m, &w, e, far, arg + e);
+        if (J && arg[e] >= 0)
+            pair_distance(m, &w, arg[e], J + e, E);
+    }
     return 0;
 }
 

@@ -63,6 +63,7 @@ from planner.errors import InvalidInput
 
 __all__ = [
     "KIND_CODES",
+    "FAR",
     "PROOF_TOL",
     "Solid",
     "Layout",
@@ -73,6 +74,7 @@ __all__ = [
     "point_distances",
     "kinematics",
     "signed_distances",
+    "pair_distances",
     "pair_minima",
     "screen",
     "gjk",
@@ -85,6 +87,11 @@ _LIBRARY: list = []  # [] before the first attempt, then [CDLL or None]
 
 #: The codes of the solid kinds in the kernel.
 KIND_CODES = {"box": 0, "sphere": 1, "cylinder": 2, "capsule": 3, "hull": 4}
+
+#: [m] the default clip of :func:`pair_distances`: an exact pair's proxy distance is reported
+#: as min(d, FAR), its Jacobian row 0 beyond (the pairs an optimizer or a damper acts on are
+#: nearer than this); the kernel skips the blocks and spheres whose bound is at least FAR.
+FAR = 0.3
 
 #: [m] a witness point proves a contact when its signed distance is below margin − PROOF_TOL
 #: (a band wider than coal's GJK tolerance, so that the proof and coal never disagree).
@@ -253,6 +260,15 @@ def _sphere_balls(layout, own: int, a0: int, a1: int, b0: int, b1: int) -> list[
     return _enclosing(c[a0:a1], r[a0:a1]) + side_b
 
 
+def _sphere_reach(layout, blocks: np.ndarray) -> np.ndarray:
+    """Return ‖c_s − C‖ + r_s (S,) [m]: C the centre of the ball holding side a of the block of s."""
+    c, r = layout.sphere_center, layout.sphere_radius
+    reach = r.copy()  # a sphere in no block: its own radius (never read)
+    for row, (_, a0, a1, _, _) in zip(layout.exact_ball, blocks.tolist(), strict=True):
+        reach[a0:a1] = np.linalg.norm(c[a0:a1] - row[:3], axis=1) + r[a0:a1]
+    return np.ascontiguousarray(reach)
+
+
 def _hull_vertices(solid: Solid) -> np.ndarray:
     """Return the vertices (m, 3) of a hull solid's triangles (none for a primitive)."""
     if solid.kind != "hull":
@@ -314,6 +330,7 @@ class _Model(ctypes.Structure):
         ("supp_points", _p),
         ("hull_points", _p),
         ("exact_support", _p),
+        ("sphere_reach", _p),
     ]
 
 
@@ -432,6 +449,7 @@ class Layout:
         self.supp_points = _ints(np.cumsum([0] + [len(c) for c in corners]))
         self.hull_points = _floats(np.vstack([np.zeros((0, 3)), *corners]), 3)
         self.exact_support = _ints(np.asarray(sides, dtype=np.int64).reshape(-1, 5))
+        self.sphere_reach = _sphere_reach(self, blocks)
         self.n_pairs = int(pairs.shape[0])
         self.n_exact = len(blocks)
         self.struct = _Model(
@@ -478,6 +496,7 @@ class Layout:
             self.supp_points.ctypes.data,
             self.hull_points.ctypes.data,
             self.exact_support.ctypes.data,
+            self.sphere_reach.ctypes.data,
         )
 
 
@@ -677,6 +696,32 @@ def signed_distances(layout: Layout, q: np.ndarray, idx: np.ndarray | None = Non
     below = np.minimum(layout.sphere_joint[a[ss]], layout.sphere_joint[b[ss]])
     J[ss] = np.where(np.arange(layout.n) < below[:, None], 0.0, J[ss])
     return d, np.asfortranarray(J)
+
+
+def pair_distances(layout: Layout, q: np.ndarray, *, far: float = FAR, jacobian: bool = True):
+    """Per exact pair: the clipped proxy distance d (E,) [m], its Jacobian J (E, n), its proxy pair (E,).
+
+    d_e = min(far, min over the proxy pairs i of exact pair e of d_i); i_e the first (lowest) i
+    attaining it where that is below ``far``, else −1; J row e = row i_e of
+    :func:`signed_distances` (0 where i_e = −1; J is None without ``jacobian``). NumPy
+    reference of ``cd_pair_distances`` (which skips, by bounds, the rows that cannot count);
+    J is column-major.
+    """
+    d_all, J_all = signed_distances(layout, q, jacobian=jacobian)
+    starts = layout.exact_proxy
+    E = layout.n_exact
+    arg = np.full(E, -1, dtype=np.int64)
+    d = np.full(E, float(far))
+    for e in range(E):
+        if starts[e + 1] > starts[e]:
+            i = starts[e] + int(np.argmin(d_all[starts[e] : starts[e + 1]]))
+            if d_all[i] < far:
+                arg[e], d[e] = i, d_all[i]
+    if J_all is None:
+        return d, None, arg
+    J = np.zeros((E, layout.n), order="F")
+    J[arg >= 0] = J_all[arg[arg >= 0]]
+    return d, J, arg
 
 
 def _witness_minimum(layout, frames, e: int, *, inner_only: bool, reach: float, stop: float) -> float:
@@ -912,6 +957,8 @@ def library():
             lib.cd_work_size.restype = i32
             lib.cd_distances.argtypes = [ptr, ptr, i32, ptr, ptr, ptr, ptr]
             lib.cd_distances.restype = i32
+            lib.cd_pair_distances.argtypes = [ptr, ptr, dbl, ptr, ptr, ptr, ptr]
+            lib.cd_pair_distances.restype = i32
             lib.cd_pair_minima.argtypes = [ptr, ptr, dbl, ptr, ptr]
             lib.cd_pair_minima.restype = i32
             lib.cd_screen.argtypes = [ptr, ptr, dbl, ptr, ptr, ptr, ptr]
@@ -961,6 +1008,29 @@ class Kernel:
             self._work.ctypes.data,
         )
         return None if code < 0 else (d, J)
+
+    def pair_distances(self, q: np.ndarray, far: float, *, jacobian: bool = True):
+        """(d (E,), J (E, n) or None, proxy pair (E,) int) of :func:`pair_distances`, or None for a bad q.
+
+        The kernel writes into buffers kept with the kernel (their addresses taken once); the
+        caller gets copies.
+        """
+        layout = self.layout
+        if self.lib is None:
+            return None if self._bad(q) else pair_distances(layout, q, far=far, jacobian=jacobian)
+        if not hasattr(self, "_pd"):
+            E = layout.n_exact
+            bufs = (np.empty(E), np.zeros((E, layout.n), order="F"), np.empty(E, dtype=np.int32))
+            self._pd = (bufs, tuple(b.ctypes.data for b in bufs), self._work.ctypes.data)
+        (d, J, arg), (pd, pJ, parg), work = self._pd
+        if jacobian:
+            J[:] = 0.0
+        code = self.lib.cd_pair_distances(
+            self._ref, q.ctypes.data, far, pd, pJ if jacobian else None, parg, work
+        )
+        if code < 0:
+            return None
+        return d.copy(), (J.copy(order="F") if jacobian else None), arg.astype(np.int64)
 
     def minima(self, q: np.ndarray, threshold: float = -np.inf) -> np.ndarray | None:
         """Return the lower bounds of :func:`pair_minima` (E,), or None for a bad q."""

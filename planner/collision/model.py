@@ -26,7 +26,16 @@ from typing import NamedTuple, NoReturn
 
 import numpy as np
 
-from planner._checks import MAX_BATCH, MAX_LENGTH, MAX_MAGNITUDE, as_matrix, as_vector, check_number, show
+from planner._checks import (
+    MAX_BATCH,
+    MAX_LENGTH,
+    MAX_MAGNITUDE,
+    as_matrix,
+    as_vector,
+    check_number,
+    check_positive,
+    show,
+)
 from planner._silence import silenced
 from planner.collision import distance
 from planner.collision.bodies import ArmGeometry
@@ -410,6 +419,58 @@ class CollisionModel:
         if res is None:
             self._refuse(q)
         return res
+
+    def pair_distances(
+        self, q, *, far: float = distance.FAR, jacobian: bool = True, return_index: bool = False
+    ) -> tuple:
+        """Per exact pair, the proxy distance clipped at ``far`` and its Jacobian row, at q (n,) [rad].
+
+        d_e = min(far, min_i d_i) over the proxy pairs i of exact pair e (:attr:`pairs`, its
+        ``proxy`` range; d_i as in :meth:`signed_distances`): the least distance between the
+        body's spheres and the object's solids (or the other body's spheres), clipped. Where it
+        is positive it is a lower bound on the exact pair's distance (and so is the clip, as
+        min(d_e, far) ≤ d_e). Row e of J = ∂d_e/∂q is the row of the minimizing proxy pair i_e,
+        the first in :attr:`proxy_pairs` order on a tie, and 0 where d_e = far (the clip is
+        constant there). Exact wherever the minimizer is unique and d_e < far. At a tie d_e is
+        not differentiable: its one-sided derivative along δq is the least of the tied rows'
+        ∂d_i/∂q · δq, never above the returned row's.
+
+        One row per exact pair (E: 98 … 252 for the MotionBenchMaker Panda, against 3,405 …
+        5,197 proxy pairs). The kernel evaluates only the proxy pairs that can count: an exact
+        pair whose bounding balls are ≥ far apart is skipped, and so is a sphere whose bound
+        (from the ball holding the other side, φ being 1-Lipschitz) is above the least distance
+        found so far; then it computes the Jacobian row of each minimizer alone.
+
+        Parameters
+        ----------
+        q : array (n,)
+        far : float
+            The clip [m], 0 < far ≤ MAX_LENGTH or ``inf`` (no clip); default
+            :data:`planner.collision.distance.FAR` = 0.3 m. Keep it above the margin an
+            optimizer or damper acts on.
+        jacobian : bool
+            False: J is None.
+        return_index : bool
+            Also return i_e (E,) int, the index in :attr:`proxy_pairs` of each minimizer (−1
+            where d_e = far, or for an exact pair without proxy pairs).
+
+        Returns
+        -------
+        d : ndarray (E,)
+            In the order of :attr:`pairs` [m].
+        J : ndarray (E, n) or None
+            Column-major (Fortran order).
+        index : ndarray (E,) int
+            Only with ``return_index``.
+        """
+        q = self._q(q)
+        unclipped = isinstance(far, (int, float, np.floating)) and far == np.inf
+        if far is not distance.FAR and not unclipped:
+            far = check_positive(far, "far [m]", max=MAX_LENGTH)
+        res = self.kernel.pair_distances(q, float(far), jacobian=bool(jacobian))
+        if res is None:
+            self._refuse(q)
+        return res if return_index else res[:2]
 
     def casadi_function(self, *, name: str = "proxy_distances"):
         """Return a ``casadi.Function`` d(q): (n, 1) → (P, 1), with its exact Jacobian (P, n).
