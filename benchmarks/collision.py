@@ -6,7 +6,8 @@ For the first scene of each of the 7 scenarios (tests/data/mbm), the same seeded
 configurations go through every method, in the same run:
 
 * ours: ``signed_distances`` (d and J of every proxy pair; with the arm's own proxy and with the
-  59 spheres of panda_spherized.urdf, the sphere count a tight proxy has), ``in_collision``,
+  59 spheres of panda_spherized.urdf, the sphere count a tight proxy has), ``pair_distances``
+  (d and J of every exact pair, clipped at 0.3 m; own proxy and 59 spheres), ``in_collision``,
   ``in_collision_batch`` (configurations per second), ``clearance`` and ``pair_lower_bounds``;
 * Pinocchio + coal on the same exact pairs: ``computeDistances`` with the meshes as BVHs and with
   each mesh's convex hull (``coal.Convex``), and ``computeCollisions`` (stop at the first
@@ -195,6 +196,9 @@ def bench(scenario: str, configs: int, batch: int, seed: int) -> dict:
         m.in_collision(Q[0])
     row["sd own"] = median_us(cm.signed_distances, Q, "sd own")
     row["sd 59"] = median_us(cs.signed_distances, Q, "sd 59")
+    row["pd own"] = median_us(cm.pair_distances, Q, "pd own")
+    row["pd 59"] = median_us(cs.pair_distances, Q, "pd 59")
+    row["pd far"] = float(np.mean([np.mean(cm.pair_distances(q)[0] >= 0.3) for q in Q[:200]]))
     row["in_collision"] = median_us(cm.in_collision, Q, "in_collision")
     w0, c0 = time.perf_counter(), time.thread_time()
     verdicts = cm.in_collision_batch(QB)
@@ -248,14 +252,15 @@ def main() -> None:
         f"ran on the first {max(50, args.configs // 10)} configurations.",
         "",
         "| scenario | objects | exact pairs | proxy pairs (own / 59) | signed_distances own "
-        "| signed_distances 59 | in_collision | batch [1/s] | clearance | pair_lower_bounds | in collision "
-        "| agrees with coal |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| signed_distances 59 | pair_distances own | pair_distances 59 | clipped | in_collision "
+        "| batch [1/s] | clearance | pair_lower_bounds | in collision | agrees with coal |",
+        "| --- " + "| ---: " * 14 + "|",
     ]
     for r in rows:
         lines.append(
             f"| {r['scenario']} | {r['objects']} | {r['exact pairs']} | {r['P own']} / {r['P 59']} | "
-            f"{r['sd own']:.1f} | {r['sd 59']:.1f} | {r['in_collision']:.1f} | {r['batch /s']:,.0f} | "
+            f"{r['sd own']:.1f} | {r['sd 59']:.1f} | {r['pd own']:.1f} | {r['pd 59']:.1f} | "
+            f"{100 * r['pd far']:.0f} % | {r['in_collision']:.1f} | {r['batch /s']:,.0f} | "
             f"{r['clearance']:.0f} | {r['lower bounds']:.0f} | {100 * r['in collision']:.0f} % | "
             f"{r['agree']} |"
         )
@@ -278,18 +283,22 @@ def main() -> None:
             ratio(r["pink"], r["sd 59"]),
         ]
         lines.append(f"| {r['scenario']} | " + " | ".join(cells) + " |")
-    med = {k: float(np.median([r[k] for r in rows])) for k in ("sd own", "sd 59", "in_collision", "batch /s")}
+    keys = ("sd own", "sd 59", "pd own", "pd 59", "in_collision", "batch /s")
+    med = {k: float(np.median([r[k] for r in rows])) for k in keys}
     wall = {k: float(np.median(v)) for k, v in WALL.items()}
     per_own = float(np.median([1e3 * r["sd own"] / r["P own"] for r in rows]))
     per_59 = float(np.median([1e3 * r["sd 59"] / r["P 59"] for r in rows]))
     lines += [
         "",
-        f"Medians over the scenarios: signed_distances {med['sd own']:.1f} µs (own proxy), "
-        f"{med['sd 59']:.1f} µs (59 spheres; target ≤ 20), in_collision {med['in_collision']:.1f} µs "
+        f"Medians over the scenarios: pair_distances {med['pd own']:.1f} µs (own proxy; target ≤ 20), "
+        f"{med['pd 59']:.1f} µs (59 spheres); signed_distances {med['sd own']:.1f} µs (own proxy), "
+        f"{med['sd 59']:.1f} µs (59 spheres), in_collision {med['in_collision']:.1f} µs "
         "(target ≤ 100), batch "
         f"{med['batch /s']:,.0f} configurations/s (target ≥ 50,000). Wall clock, same runs: "
-        f"{wall['sd own']:.1f} µs, {wall['sd 59']:.1f} µs, {wall['in_collision']:.1f} µs, "
-        f"{wall['batch /s']:,.0f} configurations/s.",
+        f"pair_distances {wall['pd own']:.1f} µs, {wall['pd 59']:.1f} µs; signed_distances "
+        f"{wall['sd own']:.1f} µs, {wall['sd 59']:.1f} µs; in_collision {wall['in_collision']:.1f} µs, "
+        f"{wall['batch /s']:,.0f} configurations/s. `clipped`: the share of exact pairs at the 0.3 m clip "
+        "(their rows skipped by the broad phase; 200 configurations).",
         "",
         "signed_distances costs in proportion to the proxy pairs (every row of J is written): median "
         f"{per_own:.0f} ns per pair with the own proxy, {per_59:.0f} ns with the 59 spheres: at that "

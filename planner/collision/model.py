@@ -9,7 +9,9 @@ One model, two views of the same pairs (see ``docs/collision.md``, "Distances"):
   :meth:`~CollisionModel.pair_lower_bounds`;
 * the **proxy pairs** (:attr:`CollisionModel.proxy_pairs`): for each exact pair, every sphere of
   its body against every shape of the object (or every sphere of the other body). Smooth signed
-  distances with their exact Jacobians for optimization (:meth:`~CollisionModel.signed_distances`).
+  distances with their exact Jacobians for optimization (:meth:`~CollisionModel.signed_distances`);
+  their minimum per exact pair, clipped at 0.3 m, with the minimizer's row
+  (:meth:`~CollisionModel.pair_distances`, one row per exact pair, the far ones skipped).
 
 Because the proxy spheres contain the exact shapes, a proxy distance never exceeds the exact
 distance of its pair where it is positive: an exact pair whose proxy minimum is ≥ the margin is
