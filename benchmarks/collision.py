@@ -305,6 +305,26 @@ def main() -> None:
         f"rate the 20 µs target holds up to about {20e3 / per_own:,.0f} pairs. "
         "`signed_distances(q, pairs=idx)` evaluates only the rows an optimizer keeps active.",
         "",
+        "What each measure for the 20 µs target bought (issue 19; the figures in this paragraph "
+        "are from the run that added `pair_distances`, load about 5):",
+        "",
+        "- `pair_distances` (one row per exact pair, clipped at 0.3 m, a broad phase on the balls "
+        "holding each side's spheres, then the minimizer's row alone): the `pair_distances` columns; "
+        "against `signed_distances` on the same proxy about 3.5× (own proxy) and 2× (59 spheres). "
+        "78 to 92 % of the exact pairs are clipped at a random configuration and cost one ball test.",
+        "- Its Python side: output buffers kept with the kernel, their addresses taken once, copies "
+        "returned: the call's overhead over the bare ctypes call fell from about 8 µs to about 1 µs.",
+        "- Point Jacobians per row: the single-row path computes u_j × (c − o_j) for its own sphere "
+        "(the same arithmetic as the all-spheres J_c), so `signed_distances(q, pairs=idx)` and "
+        "`pair_distances` no longer compute J_c for all 128 spheres (callgrind, bookshelf_thin: the "
+        "kinematics call 36,600 instructions with J_c, 11,500 without).",
+        "- Pruning `proxy_pairs` over the joint box (not done): over 20,000 random in-limit "
+        "configurations in bookshelf_small every one of the 2,509 self sphere pairs comes within "
+        "0.2 m and 389 of the 896 world sphere pairs within 0.3 m, so no sound joint-box bound can "
+        "drop more than about 500 of the 3,405 rows: at most about 15 % of `signed_distances`.",
+        "- A hand-vectorized (AVX2 target_clones) `signed_distances` (not done): its J alone is "
+        "P × 7 doubles (190 kB for 3,405 rows), written and zeroed per call.",
+        "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
         f"{load_after[0]:.2f} after.",
     ]
