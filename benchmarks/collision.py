@@ -306,14 +306,17 @@ def main() -> None:
         "`signed_distances(q, pairs=idx)` evaluates only the rows an optimizer keeps active.",
         "",
         "What each measure for the 20 µs target bought (issue 19; the figures in this paragraph "
-        "are from the run that added `pair_distances`, load about 5):",
+        "are from the run that added `pair_distances`):",
         "",
         "- `pair_distances` (one row per exact pair, clipped at 0.3 m, a broad phase on the balls "
         "holding each side's spheres, then the minimizer's row alone): the `pair_distances` columns; "
-        "against `signed_distances` on the same proxy about 3.5× (own proxy) and 2× (59 spheres). "
-        "78 to 92 % of the exact pairs are clipped at a random configuration and cost one ball test.",
+        "against `signed_distances` on the same proxy about 3.6× (own proxy) and 2.4× (59 spheres). "
+        "78 to 92 % of the exact pairs are clipped at a random configuration and cost one ball test. "
+        "Instruction count (valgrind callgrind, inside the ctypes call, 100 random configurations, "
+        "repeatable under load): 59,500 per `pair_distances` call with J in bookshelf_small.",
         "- Its Python side: output buffers kept with the kernel, their addresses taken once, copies "
-        "returned: the call's overhead over the bare ctypes call fell from about 8 µs to about 1 µs.",
+        "returned: the call's overhead over the bare ctypes call fell from about 8 µs to about 1 µs "
+        "(load 5).",
         "- Point Jacobians per row: the single-row path computes u_j × (c − o_j) for its own sphere "
         "(the same arithmetic as the all-spheres J_c), so `signed_distances(q, pairs=idx)` and "
         "`pair_distances` no longer compute J_c for all 128 spheres (callgrind, bookshelf_thin: the "
