@@ -20,6 +20,7 @@ distributed = pytest.importorskip("dask.distributed")
 ONE_CONTROLLER = TINY.replace('[[controller]]\nname = "hybrid"\n', "")
 
 
+@pytest.mark.slow  # ~36 s (a Dask LocalCluster of two processes): outside the default suite's budget
 def test_the_same_table_with_1_and_2_workers_and_on_dask(tmp_path):
     problem = tmp_path / "tiny.toml"
     problem.write_text(ONE_CONTROLLER)
