@@ -128,30 +128,59 @@ def optimality_gap(traj: Trajectory, arm, *, knots: int = 50, joint_weight: floa
     SolverError
         The optimizer failed (see :func:`planner.trajopt.min_jerk`).
     """
-    check_instance(traj, "traj", Trajectory, "a planner.Trajectory")
-    check_instance(arm, "arm", Arm, "a planner.robots.Arm")
     knots = check_count(knots, "knots", min=4, cap=MAX_KNOTS)
     joint_weight = check_positive(joint_weight, "joint_weight [m²/rad²]", min=MIN_WEIGHT, max=MAX_WEIGHT)
-    if traj.n != arm.n or len(traj) < 4:
-        raise InvalidInput(f"traj must have {arm.n} joints (this arm) and at least 4 samples")
+    traj = controller_motion(traj, arm)
     check_positive(traj.duration, "traj (its duration [s])", min=MIN_DURATION, max=MAX_DURATION)
-    if traj.x is None:
-        traj = Trajectory(traj.t, traj.q, qd=traj.qd, qdd=traj.qdd, arm=arm, info=traj.info)
-    kicks = kick_samples(traj)
-    J_traj = squared_jerk(traj, space="hand", pad_rest="start", jumps=kicks)
     sol, info = _optimum(traj, arm, knots=knots, joint_weight=joint_weight)
     q, qd, qdd, _ = sol.sample(traj.t - traj.t[0])
     opt = Trajectory(traj.t, q, qd=qd, qdd=qdd, arm=arm, info=info, cubic=sol)
+    return gap_result(
+        traj,
+        opt,
+        gauss=info.hand_jerk,
+        solver="ipopt",
+        seeded=info.seeded,
+        knots=knots,
+        joint_weight=joint_weight,
+    )
+
+
+def controller_motion(traj: Trajectory, arm) -> Trajectory:
+    """Check that ``traj`` is a motion of ``arm`` with ≥ 4 samples; return it with its hand positions x.
+
+    (x from the arm's FK of q when ``traj`` carries none.) Raises InvalidInput otherwise.
+    """
+    check_instance(traj, "traj", Trajectory, "a planner.Trajectory")
+    check_instance(arm, "arm", Arm, "a planner.robots.Arm")
+    if traj.n != arm.n or len(traj) < 4:
+        raise InvalidInput(f"traj must have {arm.n} joints (this arm) and at least 4 samples")
+    if traj.x is None:
+        traj = Trajectory(traj.t, traj.q, qd=traj.qd, qdd=traj.qdd, arm=arm, info=traj.info)
+    return traj
+
+
+def gap_result(traj: Trajectory, opt: Trajectory, *, gauss: float, solver: str, **record) -> GapResult:
+    """Return the gap of ``traj`` against the optimum ``opt`` (sampled at traj.t), by this module's rule.
+
+    J_traj = ∫‖x⃛‖² dt of traj with rest padding at the start and its kicks excluded, J_opt the
+    same of opt; gap = J_traj / J_opt − 1. ``gauss`` [m²/s⁵] is the optimizer's own value of J_opt
+    (its transcription's quadrature): NotConverged when the two differ by more than 10 %
+    (``solver`` names the optimizer in the error). ``record``: the remaining GapResult fields
+    (seeded, knots, joint_weight, certificate).
+    """
+    kicks = kick_samples(traj)
+    J_traj = squared_jerk(traj, space="hand", pad_rest="start", jumps=kicks)
     J_opt = squared_jerk(opt, space="hand", pad_rest="start")
     if J_opt <= 0:
         raise InvalidInput("the optimal hand jerk is zero: the hand does not move, the gap is undefined")
-    if abs(J_opt / info.hand_jerk - 1.0) > 0.1:
+    if abs(J_opt / gauss - 1.0) > 0.1:
         raise NotConverged(
             f"the optimum's hand jerk on traj's samples ({J_opt:.4g}) disagrees with the "
-            f"transcription's Gauss rule ({info.hand_jerk:.4g}): the knots are too coarse "
+            f"transcription's Gauss rule ({gauss:.4g}): the knots are too coarse "
             "for this motion; use more knots or a larger joint_weight",
             status="quadrature_mismatch",
-            solver="ipopt",
+            solver=solver,
         )
     return GapResult(
         gap=J_traj / J_opt - 1.0,
@@ -161,7 +190,5 @@ def optimality_gap(traj: Trajectory, arm, *, knots: int = 50, joint_weight: floa
         start_padding="rest",
         end_padding="none",
         excluded_samples=kicks,
-        seeded=info.seeded,
-        knots=knots,
-        joint_weight=joint_weight,
+        **record,
     )

@@ -62,14 +62,12 @@ from planner._checks import (
     check_number,
     check_positive,
 )
-from planner._jerk import squared_jerk
 from planner._silence import silenced
 from planner.errors import InvalidInput, NotConverged
 from planner.planning.optimize import sample_basis
 from planner.results import GapResult, OptimumInfo
-from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
-from planner.trajopt.gap import kick_samples
+from planner.trajopt.gap import controller_motion, gap_result
 from planner.trajopt.qp import propagation
 from planner.trajopt.transcription import LIMIT_MARGIN, RATE_MARGIN, Layout, Solution
 
@@ -557,17 +555,10 @@ def collision_gap(
     """
     from planner.collision.model import CollisionModel
 
-    check_instance(traj, "traj", Trajectory, "a planner.Trajectory")
-    check_instance(arm, "arm", Arm, "a planner.robots.Arm")
+    traj = controller_motion(traj, arm)
     check_instance(collision_model, "collision_model", CollisionModel, "a planner.collision.CollisionModel")
     if collision_model.arm is not arm:
         raise InvalidInput("collision_model must be a model of arm (collision_model.arm is another arm)")
-    if traj.n != arm.n or len(traj) < 4:
-        raise InvalidInput(f"traj must have {arm.n} joints (this arm) and at least 4 samples")
-    if traj.x is None:
-        traj = Trajectory(traj.t, traj.q, qd=traj.qd, qdd=traj.qdd, arm=arm, info=traj.info)
-    kicks = kick_samples(traj)
-    J_traj = squared_jerk(traj, space="hand", pad_rest="start", jumps=kicks)
     opt, cert = collision_optimum(
         collision_model,
         traj,
@@ -576,26 +567,11 @@ def collision_gap(
         clearance=clearance,
         max_iterations=max_iterations,
     )
-    J_opt = squared_jerk(opt, space="hand", pad_rest="start")
-    if J_opt <= 0:
-        raise InvalidInput("the optimal hand jerk is zero: the hand does not move, the gap is undefined")
-    gauss = opt.result.hand_jerk
-    if abs(J_opt / gauss - 1.0) > 0.1:
-        raise NotConverged(
-            f"the optimum's hand jerk on traj's samples ({J_opt:.4g}) disagrees with the "
-            f"transcription's Gauss rule ({gauss:.4g}): the knots are too coarse for this "
-            "motion; use more knots or a larger joint_weight",
-            status="quadrature_mismatch",
-            solver="sqp-daqp",
-        )
-    return GapResult(
-        gap=J_traj / J_opt - 1.0,
-        j_controller=J_traj,
-        j_optimal=J_opt,
-        optimum=opt,
-        start_padding="rest",
-        end_padding="none",
-        excluded_samples=kicks,
+    return gap_result(
+        traj,
+        opt,
+        gauss=opt.result.hand_jerk,
+        solver="sqp-daqp",
         seeded=True,
         knots=knots,
         joint_weight=joint_weight,
