@@ -1,13 +1,10 @@
 """CollisionModel: exact verdicts against an independent Pinocchio + coal check, and the proxy's bounds.
 
-The independent check is built here from the URDF itself (``pin.buildGeomFromUrdf`` for the
+The independent check is built from the URDF itself (``pin.buildGeomFromUrdf`` for the
 collision objects, their joints and placements, every pair, the SRDF's pairs removed, the
-scene's shapes as coal primitives made in this file) and asked ``computeCollisions`` /
+scene's shapes as coal primitives made in the tests) and asked ``computeCollisions`` /
 ``computeDistances``: none of CollisionModel's code (its geometry loader, its coal geometries,
-its pair list, its screens). Each mesh is read again by the few lines of :func:`_obj` into a
-coal BVH: coal 3.0.3's assimp loader, which buildGeomFromUrdf uses, joins the wrong vertices
-in a multi-part OBJ (the Panda's link6.obj: 9 parts), which made a reference that disagreed
-with the file on 3 configurations in 1,000.
+its pair list, its screens): :class:`independent.Independent`, shared with the planning tests.
 """
 
 from __future__ import annotations
@@ -18,8 +15,8 @@ import coal
 import numpy as np
 import pinocchio as pin
 import pytest
+from independent import Independent
 from test_collision_distance import (
-    MBM,
     SCENARIOS,
     _chain_arm,
     _offset,
@@ -36,85 +33,12 @@ from planner.collision import Body, Scene, SceneObject, Shape, SphereProxy, dist
 from planner.collision.model import CollisionModel
 from planner.errors import InvalidInput, PlannerError
 
-# -- the independent check ----------------------------------------------------------------------
-
-
-def _coal_primitive(shape: Shape):
-    kind, dims = shape.kind, shape.dims
-    return {
-        "box": lambda: coal.Box(*dims),
-        "sphere": lambda: coal.Sphere(dims[0]),
-        "cylinder": lambda: coal.Cylinder(dims[0], dims[1]),
-        "capsule": lambda: coal.Capsule(dims[0], dims[1]),
-    }[kind]()
-
-
-def _obj(path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices and triangles of a Wavefront OBJ file (its polygons split into fans)."""
-    V, F = [], []
-    with open(path) as fh:
-        for line in fh:
-            w = line.split()
-            if w and w[0] == "v":
-                V.append([float(x) for x in w[1:4]])
-            elif w and w[0] == "f":
-                idx = [int(x.split("/")[0]) for x in w[1:]]
-                idx = [i - 1 if i > 0 else len(V) + i for i in idx]
-                F += [[idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1)]
-    return np.array(V), np.array(F)
-
-
-def _bvh(path):
-    V, F = _obj(path)
-    bvh = coal.BVHModelOBBRSS()
-    bvh.beginModel(len(F), len(V))
-    bvh.addVertices(V)
-    bvh.addTriangles(F)
-    bvh.endModel()
-    return bvh
-
-
-class Independent:
-    """The Panda's URDF meshes (BVH) and a scene's primitives in a Pinocchio GeometryModel."""
-
-    def __init__(self, scenario: str):
-        arm = panda()
-        self.model = arm.model
-        self.data = self.model.createData()
-        g = pin.buildGeomFromUrdf(self.model, str(MBM / "panda.urdf"), pin.COLLISION, package_dirs=[str(MBM)])
-        links = len(g.geometryObjects)
-        for obj in g.geometryObjects:
-            assert np.all(obj.meshScale == 1.0)
-            obj.geometry = _bvh(obj.meshPath)
-        g.addAllCollisionPairs()
-        with open(MBM / "panda.srdf") as fh:
-            pin.removeCollisionPairsFromXML(self.model, g, fh.read())
-        sc = scene(scenario)
-        for obj in sc.objects:
-            for k, shape in enumerate(obj.shapes):
-                placement = pin.SE3(shape.pose[:3, :3], shape.pose[:3, 3])
-                gid = g.addGeometryObject(
-                    pin.GeometryObject(f"{obj.name}/{k}", 0, placement, _coal_primitive(shape))
-                )
-                for i in range(links):
-                    g.addCollisionPair(pin.CollisionPair(i, gid))
-        self.geometry = g
-        self.gdata = pin.GeometryData(g)
-
-    def in_collision(self, q) -> bool:
-        return pin.computeCollisions(self.model, self.data, self.geometry, self.gdata, q, True)
-
-    def clearance(self, q) -> float:
-        """The least distance over the pairs, or ≤ 0 where some pair is in contact."""
-        if pin.computeCollisions(self.model, self.data, self.geometry, self.gdata, q, False):
-            return 0.0
-        pin.computeDistances(self.model, self.data, self.geometry, self.gdata, q)
-        return min(r.min_distance for r in self.gdata.distanceResults)
+# -- the independent check (tests/independent.py) -----------------------------------------------
 
 
 @functools.cache
 def independent(scenario: str) -> Independent:
-    return Independent(scenario)
+    return Independent(panda().model, scene(scenario))
 
 
 def test_the_scenes_allow_exactly_the_srdf_pairs():

@@ -1,10 +1,10 @@
 """planner.plan on MotionBenchMaker Panda problems, checked against truths built here.
 
-* **collision**: an independent check made in this file from the URDF (``pin.buildGeomFromUrdf``
-  for the objects, their joints and placements; each mesh read again by this file's OBJ reader
-  into a coal BVH, as coal's assimp loader mis-joins the parts of link6.obj; every pair, the
-  SRDF's removed; the scene's shapes as coal primitives) on ``at(t)`` resampled densely, not
-  the planner's certificate;
+* **collision**: an independent check made from the URDF (:class:`independent.Independent`:
+  ``pin.buildGeomFromUrdf`` for the objects, their joints and placements; each mesh read again
+  by the tests' OBJ reader into a coal BVH, as coal's assimp loader mis-joins the parts of
+  link6.obj; every pair, the SRDF's removed; the scene's shapes as coal primitives) on ``at(t)``
+  resampled densely, not the planner's certificate;
 * **limits**: the exact ranges of the trajectory's own piecewise polynomial (its derivatives'
   roots, :class:`planner.polynomial.PiecewisePolynomial`) and finite differences of dense samples;
 * **optimality**: without obstacles the plan is the transcription's optimum, which
@@ -17,10 +17,9 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
-import coal
 import numpy as np
-import pinocchio as pin
 import pytest
+from independent import Independent
 
 import planner as pl
 from planner.collision import Scene, Shape
@@ -57,87 +56,16 @@ def request(scenario: str, index: int) -> tuple[Scene, np.ndarray, np.ndarray]:
 # -- the independent collision check --------------------------------------------------------------
 
 
-def _obj(path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices and triangles of a Wavefront OBJ file (polygons split into fans)."""
-    V, F = [], []
-    with open(path) as fh:
-        for line in fh:
-            w = line.split()
-            if w and w[0] == "v":
-                V.append([float(x) for x in w[1:4]])
-            elif w and w[0] == "f":
-                idx = [int(x.split("/")[0]) for x in w[1:]]
-                idx = [i - 1 if i > 0 else len(V) + i for i in idx]
-                F += [[idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1)]
-    return np.array(V), np.array(F)
-
-
-def _bvh(path):
-    V, F = _obj(path)
-    bvh = coal.BVHModelOBBRSS()
-    bvh.beginModel(len(F), len(V))
-    bvh.addVertices(V)
-    bvh.addTriangles(F)
-    bvh.endModel()
-    return bvh
-
-
-def _primitive(shape: Shape):
-    d = shape.dims
-    return {
-        "box": lambda: coal.Box(*d),
-        "sphere": lambda: coal.Sphere(d[0]),
-        "cylinder": lambda: coal.Cylinder(d[0], d[1]),
-        "capsule": lambda: coal.Capsule(d[0], d[1]),
-    }[shape.kind]()
-
-
-class Independent:
-    """The Panda's URDF meshes and a scene's primitives in a Pinocchio GeometryModel."""
-
-    def __init__(self, scene: Scene | None):
-        self.model = panda().model
-        self.data = self.model.createData()
-        g = pin.buildGeomFromUrdf(self.model, str(MBM / "panda.urdf"), pin.COLLISION, package_dirs=[str(MBM)])
-        links = len(g.geometryObjects)
-        for obj in g.geometryObjects:
-            obj.geometry = _bvh(obj.meshPath)
-        g.addAllCollisionPairs()
-        with open(MBM / "panda.srdf") as fh:
-            pin.removeCollisionPairsFromXML(self.model, g, fh.read())
-        for obj in [] if scene is None else scene.objects:
-            for k, shape in enumerate(obj.shapes):
-                placement = pin.SE3(shape.pose[:3, :3], shape.pose[:3, 3])
-                gid = g.addGeometryObject(
-                    pin.GeometryObject(f"{obj.name}/{k}", 0, placement, _primitive(shape))
-                )
-                for i in range(links):
-                    if not scene.is_allowed(g.geometryObjects[i].name.rsplit("_", 1)[0], obj.name):
-                        g.addCollisionPair(pin.CollisionPair(i, gid))
-        self.geometry = g
-        self.gdata = pin.GeometryData(g)
-
-    def closer_than(self, q, distance: float) -> bool:
-        """Whether some pair is closer than ``distance`` [m] (coal's security margin) at q."""
-        for request in self.gdata.collisionRequests:
-            request.security_margin = distance
-        return pin.computeCollisions(self.model, self.data, self.geometry, self.gdata, q, True)
-
-    def clearance(self, q) -> float:
-        """The least distance over the pairs; 0 where a pair is in contact."""
-        if self.closer_than(q, 0.0):
-            return 0.0
-        pin.computeDistances(self.model, self.data, self.geometry, self.gdata, q)
-        return min(r.min_distance for r in self.gdata.distanceResults)
-
-
 _CHECKS: dict[int, tuple[Scene | None, Independent]] = {}
 
 
 def independent(scene: Scene | None) -> Independent:
     """The Independent check of ``scene``, built once per scene object (the scenes are cached)."""
     if id(scene) not in _CHECKS:
-        _CHECKS[id(scene)] = (scene, Independent(scene))  # the scene kept: its id stays its own
+        _CHECKS[id(scene)] = (
+            scene,
+            Independent(panda().model, scene),
+        )  # the scene kept: its id stays its own
     return _CHECKS[id(scene)][1]
 
 

@@ -302,7 +302,7 @@ class _Phase:
 
     def __init__(self, problem, objects, held=(), skip=()):
         import pinocchio as pin
-        from test_planning import _primitive
+        from independent import primitive as _primitive
 
         self.pin = pin
         self.model = problem.arm.model
