@@ -154,7 +154,8 @@ def test_panda_nearest_across_a_wrapped_joint(panda_case):
     assert d <= dense_min(ik, T, q_ref, 1.0, 1.04, 4001) + 1e-9
 
 
-# Known, not yet fixed (strict: each turns into a failure when it is fixed, to be promoted)
+# Formerly open (strict xfails until the ψ events and the cells' joint-rate test of the scan):
+# windows between two limits next to a ψ event, and tents of M_b that its own chords missed
 PANDA_OPEN = {
     # the scan's intervals leave out q's own window (q2, q6 within 5e-4 of their limits)
     "intervals_miss_a_window": (
@@ -180,7 +181,6 @@ PANDA_OPEN = {
 }  # fmt: skip
 
 
-@pytest.mark.xfail(strict=True, reason="open: see PANDA_OPEN")
 @pytest.mark.parametrize("name", sorted(PANDA_OPEN))
 def test_panda_open_cases(name):
     arm = pl.robots.from_urdf(robot_urdf("panda_description/urdf/panda.urdf"), tip="panda_link8")

@@ -35,6 +35,12 @@ and never stop the evaluation. The method:
   through the shoulder, ``PandaParams.elbow_singular``: pybullet's q4 upper limit 0), the
   same along each elbow for g = (w4x |h|, w4y Ŵ·z6) (:func:`.closed_form.elbow_g`, zero on
   the continuum, where the arm plane ψ is free and turns by π across the window);
+* **ψ events** — where the arm plane's cos ψ reaches ±1 (the two ψ branches meet; the angles
+  move as √|q7 − event| next to it, as at an elbow event), found as a change of sign of
+  m_ψ = 1 − |cos ψ| between neighbouring points of the subdivided grid and refined by
+  bisection to 1e-13 rad: the event and the points event ± w·(k/8)², k = 1…7, within its
+  cell (w the cell's width) join the grid (a window between two limits can sit within
+  1e-4 rad of it, where the joints turn at tens of rad per rad);
 * **subdivision** — a cell over which Δ > ``_SMOOTH`` rad is split into min(⌈Δ/_SMOOTH⌉,
   ``_SUBDIV``) equal cells, Δ the largest over the branches with M_b ≥ −SKIP at both its
   ends of their *bend* (how far a joint's turn over the cell departs from its rate on the
@@ -43,8 +49,11 @@ and never stop the evaluation. The method:
   ``_ROUNDS`` rounds, each after the first on the cells within one cell of a new point;
 * **hidden windows** — around every grid extremum of M_b that could cross 0 within its two
   cells (|M_b| ≤ 2 × its steeper slope × its wider cell; the first and last points, with
-  one neighbour, within their one cell), a golden-section search for the extremum; a
-  crossing found there splits the cells;
+  one neighbour, within their one cell), a golden-section search for the extremum; and
+  every cell whose ends are live with one feasibility where M_b could take the other
+  sign at ``_RATE_SAFETY`` × the fastest chord rate of its joints over the cell and its
+  neighbours (M_b's own chords miss a tent between two terms: one joint leaving its limit
+  as another reaches one), searched likewise; a crossing found there splits the cells;
 * **ends** — every change of feasibility between neighbouring points is refined by
   bisection on the sign of M_b to a bracket below 1e-13 rad; the feasible side is the end.
 
@@ -89,6 +98,7 @@ _POLE_ITERS = 8
 _POLE_FAR = 0.05  # ε at the closest approach above which the grid resolves the turn of q1 itself
 _POLE_MIN = 1e-13  # rad: ε/k below this puts every tan-spaced point on q7* itself
 _NEAR_ELBOW = 0.1  # m: a grid minimum of |g| (closed_form.elbow_g) below this is searched likewise
+_RATE_SAFETY = 2.0  # a cell's hidden-window test takes M_b's slope as this × its fastest joint's chord rate
 
 
 @dataclass
@@ -283,6 +293,43 @@ def elbow_events(p: PandaParams, R7, P7, t: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
+def psi_events(p: PandaParams, R7, P7, t: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """Return the q7 values the ψ events add to the grid t (m,) (module docstring).
+
+    In every cell where m_ψ = 1 − |cos ψ| of an elbow changes sign (a branch of that elbow
+    live, M ≥ −SKIP, at one of its ends; ``M`` (m, 8) the grid's margins) the event (the two
+    arm planes meet) by bisection to a bracket below 1e-13 rad, its side where the plane
+    exists, and the points event ± w (k/8)², k = 1…7, within the cell (w its width).
+    """
+    out: list[np.ndarray] = []
+    if t.size < 2:
+        return np.empty(0)
+
+    def m_psi(x: np.ndarray, ie: int) -> np.ndarray:
+        return branches(p, R7, P7, x)[2][:, 4 * ie]
+
+    for ie in range(2):
+        live = np.asarray((M[:, 4 * ie : 4 * ie + 4] >= -SKIP).any(axis=1), dtype=bool)
+        f = m_psi(t, ie)
+        fin = np.asarray(np.isfinite(f), dtype=bool)
+        cells = np.flatnonzero((live[:-1] | live[1:]) & fin[:-1] & fin[1:] & ((f[:-1] >= 0) != (f[1:] >= 0)))
+        if not cells.size:
+            continue
+        a, b, pos = t[cells].copy(), t[cells + 1].copy(), f[cells] >= 0
+        for _ in range(200):
+            if not np.any(np.abs(b - a) >= _END_TOL):
+                break
+            x = 0.5 * (a + b)
+            same = (m_psi(x, ie) >= 0) == pos
+            a, b = np.where(same, x, a), np.where(same, b, x)
+        ev = np.where(pos, a, b)
+        offsets = (np.arange(1, _CLUSTER) / _CLUSTER) ** 2
+        for e, lo, hi in zip(ev, t[cells], t[cells + 1], strict=True):
+            y = e + (hi - lo) * np.concatenate([-offsets, offsets])
+            out.append(np.concatenate([[e], y[(y > lo) & (y < hi)]]))
+    return np.concatenate(out) if out else np.empty(0)
+
+
 def _bend(t: np.ndarray, q: np.ndarray, live: np.ndarray) -> np.ndarray:
     """Return the bend (m − 1, 8) of each branch's joints q1…q6 over each cell.
 
@@ -366,13 +413,35 @@ def _golden(p, R7, P7, a: np.ndarray, b: np.ndarray, br: np.ndarray, sign: float
     return best, sign * np.maximum(f1, f2)
 
 
-def _hidden(p, R7, P7, t, M):
+def _cell_rate(t: np.ndarray, q: np.ndarray, live: np.ndarray) -> np.ndarray:
+    """Return the fastest joint rate (m − 1, 8) [rad/rad] over each cell and its live neighbours.
+
+    max_j |Δq_j| / h over q1…q6 of each branch on the cell and on the neighbouring cells whose
+    far point is live (M_b ≥ −SKIP); read where both of the cell's points are live.
+    """
+    d = np.remainder(np.diff(q[..., :6], axis=0) + math.pi, 2.0 * math.pi) - math.pi  # (m−1, 8, 6)
+    h = np.diff(t)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = np.where((h > 0)[:, None], np.abs(d).max(axis=-1) / h[:, None], 0.0)
+    rate = np.nan_to_num(rate, nan=0.0)
+    out = rate.copy()
+    out[1:] = np.maximum(out[1:], np.where(live[:-2], rate[:-1], 0.0))
+    out[:-1] = np.maximum(out[:-1], np.where(live[2:], rate[1:], 0.0))
+    return out
+
+
+def _hidden(p, R7, P7, t, q, M):
     """Return q7 values inside cells where M_b may cross 0 twice.
 
     Each is the extremum found by a golden search, when it has the other sign than its
     neighbours. A grid point c is searched when it is an extremum (the first and last points
     mirrored: their window is their one cell) with |M_c| ≤ 2·reach,
-    reach = (the steeper of its two slopes) × (the wider of its cells).
+    reach = (the steeper of its two slopes) × (the wider of its cells). And a cell whose ends
+    are both live (M_b ≥ −SKIP) with one feasibility is searched when M_b, at
+    ``_RATE_SAFETY`` × its fastest joint rate L (:func:`_cell_rate`), could take the other
+    sign in it: ±(M_0 + M_1) ≤ L h, the bound (M_0 + M_1 ± L h)/2 of its extremum. M_b's own
+    chords miss a window between two terms (a tent: one joint leaving its limit while
+    another reaches one), the joints' do not.
     """
     m = t.size
     if m < 2:
@@ -395,6 +464,20 @@ def _hidden(p, R7, P7, t, M):
         if not i.size:
             continue
         x, val = _golden(p, R7, P7, ta[i], tb[i], br, sign)
+        flip = (val >= 0) if sign > 0 else (val < 0)
+        out.append(x[flip])
+    live = M >= -SKIP
+    h = np.diff(t)
+    both = live[:-1] & live[1:] & ((M[:-1] >= 0) == (M[1:] >= 0)) & (h > 0)[:, None]
+    sgn = np.where(M[:-1] >= 0, -1.0, 1.0)
+    lip = _RATE_SAFETY * _cell_rate(t, q, live)
+    with np.errstate(invalid="ignore"):
+        cand = both & ~(sgn * (M[:-1] + M[1:]) + lip * h[:, None] < 0.0)
+    for sign in (1.0, -1.0):
+        i, br = np.nonzero(cand & (sgn == sign))
+        if not i.size:
+            continue
+        x, val = _golden(p, R7, P7, t[i], t[i + 1], br, sign)
         flip = (val >= 0) if sign > 0 else (val < 0)
         out.append(x[flip])
     return np.concatenate(out) if out else np.empty(0)
@@ -429,14 +512,16 @@ def scan(p: PandaParams, R7: np.ndarray, P7: np.ndarray, *, window=None, n_grid:
     t = _grid(p, R7, P7, a, b, n_grid) if b > a else np.array([a])
     q, M = evaluate(p, R7, P7, t)
     t, q, M = _subdivide(p, R7, P7, t, q, M)
-    pole = np.concatenate([shoulder_events(p, R7, P7, t, q, M), elbow_events(p, R7, P7, t)])
+    pole = np.concatenate(
+        [shoulder_events(p, R7, P7, t, q, M), elbow_events(p, R7, P7, t), psi_events(p, R7, P7, t, M)]
+    )
     if pole.size:
         qe, Me = evaluate(p, R7, P7, pole)
         order = np.argsort(np.concatenate([t, pole]), kind="stable")
         t = np.concatenate([t, pole])[order]
         q = np.concatenate([q, qe])[order]
         M = np.concatenate([M, Me])[order]
-    extra = _hidden(p, R7, P7, t, M)
+    extra = _hidden(p, R7, P7, t, q, M)
     if extra.size:
         qe, Me = evaluate(p, R7, P7, extra)
         order = np.argsort(np.concatenate([t, extra]), kind="stable")

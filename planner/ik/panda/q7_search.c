@@ -51,7 +51,8 @@
 #define PRM_FREE_ITERS 156
 #define PRM_NEAR_ELBOW 157
 #define PRM_SNAP 158
-#define PRM_SIZE 159
+#define PRM_RATE 159
+#define PRM_SIZE 160
 
 static const double TWO_PI = 6.283185307179586;
 static const double PI = 3.141592653589793;
@@ -875,6 +876,20 @@ static int hidden_point(const double *prm, const Pose *P, double a, double b, in
     return stopped;
 }
 
+/* the fastest rate |Δq_j| / h [rad/rad] of the joints q1…q6 of branch b over cell c and over
+ * its neighbouring cells whose far point is computed (M_b ≥ skip; both of cell c's are) */
+static double cell_rate(const Grid *g, int c, int b, double skip) {
+    double out = 0.0;
+    for (int k = c - 1; k <= c + 1; k++) {
+        if (k < 0 || k + 1 >= g->n) continue;
+        if (k != c && !(g->M[8 * (k == c - 1 ? k : k + 1) + b] >= skip)) continue;
+        double h = g->t[k + 1] - g->t[k];
+        if (!(h > 0.0)) continue;
+        for (int j = 0; j < 6; j++) out = dmax(out, fabs(turn(g, k, b, j)) / h);
+    }
+    return out;
+}
+
 /* intervals._hidden: the extrema of M_b between grid points that change its sign (the
  * first and last points, with one neighbour, mirrored: their window is their one cell) */
 #define HIDDEN_LIP 8.0
@@ -901,6 +916,25 @@ static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out, con
             /* the search gives up where M_b, at HIDDEN_LIP × its steeper grid slope, cannot cross 0 */
             double x, lip = HIDDEN_LIP * dmax(fabs(mc - ml) / hl, fabs(mc - mr) / hr);
             if (hidden_point(prm, P, ta, tb, b, sign, lip, &x) && !vec_push(out, x)) return 0;
+        }
+    }
+    /* every cell whose ends have one feasibility, with every joint computed at both, where M_b,
+     * at rate_safety (PRM_RATE) × the fastest joint's rate over the cell and its computed neighbours,
+     * could take the other sign: the extremum test above reads M_b's own chords, which miss a
+     * window between two terms (a tent: one joint leaving its limit, another reaching one) */
+    double skip = -prm[PRM_SKIP];
+    for (int c = 0; c + 1 < m; c++) {
+        double h = g->t[c + 1] - g->t[c];
+        if (!(h > 0.0)) continue;
+        for (int b = 0; b < 8; b++) {
+            double m0 = g->M[8 * c + b], m1 = g->M[8 * (c + 1) + b];
+            if (!(m0 >= skip && m1 >= skip) || ((m0 >= 0) != (m1 >= 0))) continue;
+            double lip = prm[PRM_RATE] * cell_rate(g, c, b, skip);
+            double sign = m0 < 0 ? 1.0 : -1.0;
+            if (sign * (m0 + m1) + lip * h < 0.0) continue; /* (M0 + M1 ± L h)/2 bounds the extremum */
+            if (B && pruned(prm, g, c, b, B)) continue;
+            double x;
+            if (hidden_point(prm, P, g->t[c], g->t[c + 1], b, sign, lip, &x) && !vec_push(out, x)) return 0;
         }
     }
     return 1;
@@ -1105,6 +1139,64 @@ static int elbow_events(const double *prm, const Pose *P, const Grid *g, Vec *ou
     return okay;
 }
 
+/* 1 − |cos ψ| of elbow ie at q7 = t (step 4; ≥ 0: an arm plane exists), NaN where undefined */
+static double psi_margin(const double *prm, const Pose *P, double t, int ie) {
+    Elbow E;
+    elbow_at(prm, P, t, ie, &E);
+    double c = -E.w4y * E.wz / (E.w4x * E.hn);
+    return isfinite(c) ? 1.0 - fabs(c) : NAN;
+}
+
+/* intervals.psi_events: in every cell where 1 − |cos ψ| of an elbow changes sign (a branch of
+ * that elbow computed at one of its ends; for nearest, not pruned for all four), the ψ event
+ * (the two arm planes meet; the joints move as √|q7 − event| next to it) by bisection to a
+ * bracket below end_tol, its side where the plane exists, and the points event ± w (k/8)²,
+ * k = 1…7, within the cell (w its width, uniform in √) into out */
+static int psi_events(const double *prm, const Pose *P, const Grid *g, Vec *out, const Bound *B) {
+    double skip = -prm[PRM_SKIP], tol = prm[PRM_END_TOL];
+    int m = g->n;
+    if (m < 2) return 1;
+    double *f = malloc((size_t)m * sizeof(double));
+    unsigned char *live = malloc((size_t)m);
+    if (!f || !live) {
+        free(f), free(live);
+        return 0;
+    }
+    int okay = 1;
+    for (int ie = 0; ie < 2 && okay; ie++) {
+        for (int i = 0; i < m; i++) {
+            live[i] = 0;
+            for (int b = 4 * ie; b < 4 * ie + 4; b++) live[i] |= g->M[8 * i + b] >= skip;
+        }
+        for (int i = 0; i < m; i++)
+            f[i] = live[i] || (i > 0 && live[i - 1]) || (i + 1 < m && live[i + 1]) ? psi_margin(prm, P, g->t[i], ie) : NAN;
+        for (int c = 0; c + 1 < m && okay; c++) {
+            double f0 = f[c], f1 = f[c + 1];
+            if (!(live[c] || live[c + 1]) || !isfinite(f0) || !isfinite(f1) || (f0 >= 0) == (f1 >= 0)) continue;
+            if (B) {
+                int all = 1;
+                for (int b = 4 * ie; b < 4 * ie + 4 && all; b++) all = pruned(prm, g, c, b, B);
+                if (all) continue;
+            }
+            double a = g->t[c], b = g->t[c + 1], w = b - a;
+            for (int it = 0; it < 200 && fabs(b - a) >= tol; it++) {
+                double x = 0.5 * (a + b), fx = psi_margin(prm, P, x, ie);
+                if ((fx >= 0) == (f0 >= 0)) a = x;
+                else b = x;
+            }
+            double e = f0 >= 0 ? a : b;
+            okay = vec_push(out, e);
+            for (int k = 1; k < 8 && okay; k++)
+                for (int sg = -1; sg <= 1 && okay; sg += 2) {
+                    double y = e + sg * w * ((double)k / 8) * ((double)k / 8);
+                    if (g->t[c] < y && y < g->t[c + 1]) okay = vec_push(out, y);
+                }
+        }
+    }
+    free(f), free(live);
+    return okay;
+}
+
 static int run_scan(const double *prm, const Pose *P, double a, double b, int n_grid, Scan *sc, Bound *B) {
     memset(sc, 0, sizeof(*sc));
     sc->g = WORK;
@@ -1115,7 +1207,7 @@ static int run_scan(const double *prm, const Pose *P, double a, double b, int n_
     Vec pole = {0, 0, NULL};
     int okay = B ? build_grid_pruned(prm, P, a, b, n_grid, &sc->g, B) : build_grid(prm, P, a, b, n_grid, &sc->g);
     okay = okay && subdivide(prm, P, &sc->g, B) && shoulder_events(prm, P, &sc->g, &pole) &&
-           elbow_events(prm, P, &sc->g, &pole);
+           elbow_events(prm, P, &sc->g, &pole) && psi_events(prm, P, &sc->g, &pole, B);
     if (okay && pole.n) {
         qsort(pole.v, pole.n, sizeof(double), cmp_double);
         okay = grid_merge(prm, P, &sc->g, pole.v, pole.n);
