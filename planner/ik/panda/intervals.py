@@ -413,21 +413,56 @@ def _golden(p, R7, P7, a: np.ndarray, b: np.ndarray, br: np.ndarray, sign: float
     return best, sign * np.maximum(f1, f2)
 
 
-def _cell_rate(t: np.ndarray, q: np.ndarray, live: np.ndarray) -> np.ndarray:
-    """Return the fastest joint rate (m − 1, 8) [rad/rad] over each cell and its live neighbours.
+def _joint_rates(t: np.ndarray, q: np.ndarray, live: np.ndarray) -> np.ndarray:
+    """Return each joint's fastest rate (m − 1, 8, 6) [rad/rad] over each cell and its live neighbours.
 
-    max_j |Δq_j| / h over q1…q6 of each branch on the cell and on the neighbouring cells whose
-    far point is live (M_b ≥ −SKIP); read where both of the cell's points are live.
+    |Δq_j| / h of q1…q6 of each branch over the cell and over the neighbouring cells whose far
+    point is live (M_b ≥ −SKIP); read where both of the cell's points are live (0 elsewhere).
     """
     d = np.remainder(np.diff(q[..., :6], axis=0) + math.pi, 2.0 * math.pi) - math.pi  # (m−1, 8, 6)
     h = np.diff(t)
+    both = (live[:-1] & live[1:] & (h > 0)[:, None])[..., None]
     with np.errstate(divide="ignore", invalid="ignore"):
-        rate = np.where((h > 0)[:, None], np.abs(d).max(axis=-1) / h[:, None], 0.0)
-    rate = np.nan_to_num(rate, nan=0.0)
+        rate = np.where(both, np.abs(d) / h[:, None, None], 0.0)
     out = rate.copy()
-    out[1:] = np.maximum(out[1:], np.where(live[:-2], rate[:-1], 0.0))
-    out[:-1] = np.maximum(out[:-1], np.where(live[2:], rate[1:], 0.0))
+    out[1:] = np.maximum(out[1:], np.where(live[:-2, :, None], rate[:-1], 0.0))
+    out[:-1] = np.maximum(out[:-1], np.where(live[2:, :, None], rate[1:], 0.0))
     return out
+
+
+def _window_spans(p: PandaParams, t, q, M) -> tuple[np.ndarray, ...]:
+    """Return the cells (i, b) where M_b can take the other sign, and the spans (lo, hi) to search.
+
+    For the cells whose ends are live with one feasibility, each joint's margin δ_j moving at
+    most L_j = ``_RATE_SAFETY`` × :func:`_joint_rates`: a window (M_b < 0 at both ends) needs
+    every δ_j ≥ 0, so δ_j(t0) < 0 puts it after t0 + |δ_j(t0)|/L_j and δ_j(t1) < 0 before
+    t1 − |δ_j(t1)|/L_j, and a reach or ψ term below 0 at both ends (their events are grid
+    points: their signs hold over a cell) rules it out; a gap (M_b ≥ 0 at both) needs one
+    δ_j below 0, δ_j(t0) + δ_j(t1) < L_j h (the whole cell is searched). Cells that fail the
+    test with the fastest L_j alone, (M_0 + M_1 ± L h)/2 of the other sign, are left out first.
+    """
+    live = M >= -SKIP
+    h = np.diff(t)
+    L = _RATE_SAFETY * _joint_rates(t, q, live)  # (m−1, 8, 6)
+    jm = joint_margins(p, q) + LIMIT_TOL  # (m, 8, 6)
+    d0, d1 = jm[:-1], jm[1:]
+    M0, M1 = M[:-1], M[1:]
+    window = M0 < 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cand = live[:-1] & live[1:] & (window == (M1 < 0)) & (h > 0)[:, None]
+        cand &= np.where(window, M0 + M1, -(M0 + M1)) + L.max(axis=-1) * h[:, None] >= 0.0
+        start = np.where(d0 < 0, np.where(L > 0, t[:-1, None, None] - d0 / L, np.inf), -np.inf).max(axis=-1)
+        stop = np.where(d1 < 0, np.where(L > 0, t[1:, None, None] + d1 / L, -np.inf), np.inf).min(axis=-1)
+        lo = np.maximum(t[:-1, None], start)
+        hi = np.minimum(t[1:, None], stop)
+        sign_terms = (M0 < d0.min(axis=-1)) & (M1 < d1.min(axis=-1))
+        ok_window = ~sign_terms & (lo <= hi)
+        ok_gap = (d0 + d1 < L * h[:, None, None]).any(axis=-1)
+    cand &= np.where(window, ok_window, ok_gap)
+    i, b = np.nonzero(cand)
+    lo = np.where(window, lo, t[:-1, None])[i, b]
+    hi = np.where(window, hi, t[1:, None])[i, b]
+    return i, b, lo, hi, np.where(window[i, b], 1.0, -1.0)
 
 
 def _hidden(p, R7, P7, t, q, M):
@@ -436,12 +471,10 @@ def _hidden(p, R7, P7, t, q, M):
     Each is the extremum found by a golden search, when it has the other sign than its
     neighbours. A grid point c is searched when it is an extremum (the first and last points
     mirrored: their window is their one cell) with |M_c| ≤ 2·reach,
-    reach = (the steeper of its two slopes) × (the wider of its cells). And a cell whose ends
-    are both live (M_b ≥ −SKIP) with one feasibility is searched when M_b, at
-    ``_RATE_SAFETY`` × its fastest joint rate L (:func:`_cell_rate`), could take the other
-    sign in it: ±(M_0 + M_1) ≤ L h, the bound (M_0 + M_1 ± L h)/2 of its extremum. M_b's own
-    chords miss a window between two terms (a tent: one joint leaving its limit while
-    another reaches one), the joints' do not.
+    reach = (the steeper of its two slopes) × (the wider of its cells). And every cell whose
+    ends are live with one feasibility where the joints' rates let M_b take the other sign,
+    over the span :func:`_window_spans` leaves: M_b's own chords miss a window between two
+    terms (a tent: one joint leaving its limit while another reaches one), the joints' do not.
     """
     m = t.size
     if m < 2:
@@ -466,18 +499,12 @@ def _hidden(p, R7, P7, t, q, M):
         x, val = _golden(p, R7, P7, ta[i], tb[i], br, sign)
         flip = (val >= 0) if sign > 0 else (val < 0)
         out.append(x[flip])
-    live = M >= -SKIP
-    h = np.diff(t)
-    both = live[:-1] & live[1:] & ((M[:-1] >= 0) == (M[1:] >= 0)) & (h > 0)[:, None]
-    sgn = np.where(M[:-1] >= 0, -1.0, 1.0)
-    lip = _RATE_SAFETY * _cell_rate(t, q, live)
-    with np.errstate(invalid="ignore"):
-        cand = both & ~(sgn * (M[:-1] + M[1:]) + lip * h[:, None] < 0.0)
+    _, br, lo, hi, sg = _window_spans(p, t, q, M)
     for sign in (1.0, -1.0):
-        i, br = np.nonzero(cand & (sgn == sign))
-        if not i.size:
+        k = sg == sign
+        if not k.any():
             continue
-        x, val = _golden(p, R7, P7, t[i], t[i + 1], br, sign)
+        x, val = _golden(p, R7, P7, lo[k], hi[k], br[k], sign)
         flip = (val >= 0) if sign > 0 else (val < 0)
         out.append(x[flip])
     return np.concatenate(out) if out else np.empty(0)

@@ -594,6 +594,7 @@ static double bend(const Grid *g, const double *d, int c, int b, double skip) {
 typedef struct {
     const double *qr, *wt;
     double best;
+    int rows; /* the grid's q rows (in the order evaluated) that best has read */
 } Bound;
 
 /* the turn (in (−π, π]) of joint j of branch b over cell c */
@@ -625,11 +626,11 @@ static double wrapped_gap(double r, double lo, double hi, double base) {
  * more is subdivided, so its bend is in pad), a wrapped joint's values taken round its turn
  * (a chord within pad of the wrap point may cross it: the values beyond appear 2π away). A
  * joint whose chord leaves its range's turn is not bounded. */
-static double cell_bound(const double *prm, const Grid *g, int c, int b, const Bound *B) {
+static double cell_bound_upto(const double *prm, const Grid *g, int c, int b, const Bound *B, double limit) {
     const double *qr = B->qr, *wt = B->wt;
     double skip = -prm[PRM_SKIP], t0 = g->t[c], t1 = g->t[c + 1];
     double gap = qr[6] < t0 ? t0 - qr[6] : qr[6] > t1 ? qr[6] - t1 : 0.0, lb = wt[6] * gap * gap;
-    if (!(g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip)) return lb;
+    if (lb > limit || !(g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip)) return lb;
     double hc = t1 - t0, bend = 0.0, d[6];
     for (int j = 0; j < 6; j++) d[j] = turn(g, c, b, j);
     int left = c > 0 && g->M[8 * (c - 1) + b] >= skip, right = c + 2 < g->n && g->M[8 * (c + 2) + b] >= skip;
@@ -648,8 +649,14 @@ static double cell_bound(const double *prm, const Grid *g, int c, int b, const B
         if (j == 1) gj = qr[j] < lo ? lo - qr[j] : qr[j] > hi ? qr[j] - hi : 0.0;
         else gj = wrapped_gap(qr[j], lo, hi, base);
         lb += wt[j] * gj * gj;
+        if (lb > limit) break;
     }
     return lb;
+}
+
+/* cell_bound_upto without a limit: the bound itself */
+static double cell_bound(const double *prm, const Grid *g, int c, int b, const Bound *B) {
+    return cell_bound_upto(prm, g, c, b, B, INFINITY);
 }
 
 /* the smallest cell_bound of branch b over cells c0 … c1 − 1 (a lower bound of D_b over
@@ -662,23 +669,27 @@ static double cells_bound(const double *prm, const Grid *g, int c0, int c1, int 
 
 /* cell c of branch b cannot hold a point nearer than the best so far */
 static int pruned(const double *prm, const Grid *g, int c, int b, const Bound *B) {
-    return B && c >= 0 && c + 1 < g->n && cell_bound(prm, g, c, b, B) > B->best * (1.0 + 1e-9) + 1e-12;
+    if (!B || c < 0 || c + 1 >= g->n) return 0;
+    double limit = B->best * (1.0 + 1e-9) + 1e-12;
+    return cell_bound_upto(prm, g, c, b, B, limit) > limit;
 }
 
 static void clip_row(const double *prm, double *x);
 static double dist2(const double *x, const double *qr, const double *wt);
 
-/* lower B->best to the D of every feasible grid point (clipped) */
+/* lower B->best to the D of every feasible grid point (clipped) not read before (its q row
+ * B->rows or later) */
 static void tighten(const double *prm, const Grid *g, Bound *B) {
     if (!B) return;
     for (int i = 0; i < g->n; i++)
-        for (int b = 0; b < 8; b++) {
+        for (int b = 0; b < 8 && g->qi[i] >= B->rows; b++) {
             if (!(g->M[8 * i + b] >= 0)) continue;
             double x[7];
             memcpy(x, g->q + 56 * g->qi[i] + 7 * b, sizeof(x));
             clip_row(prm, x);
             B->best = dmin(B->best, dist2(x, B->qr, B->wt));
         }
+    B->rows = g->n;
 }
 
 /* build_grid for nearest: every other point first; a left-out point is then evaluated only
@@ -745,9 +756,11 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B) {
             double jump = 0.0;
             for (int b = 0; b < 8; b++) {
                 int in0 = M0[b] >= skip, in1 = M1[b] >= skip;
-                if ((in0 || in1) && pruned(prm, g, c, b, B)) continue; /* nearest: no nearer point here */
-                if (in0 && in1) jump = dmax(jump, bend(g, d, c, b, skip));
-                else if ((in0 || in1) && isfinite(M0[b]) && isfinite(M1[b])) jump = dmax(jump, fabs(M1[b] - M0[b]));
+                double v = 0.0;
+                if (in0 && in1) v = bend(g, d, c, b, skip);
+                else if ((in0 || in1) && isfinite(M0[b]) && isfinite(M1[b])) v = fabs(M1[b] - M0[b]);
+                /* only a branch that can raise the cell's pieces is asked whether nearest prunes it */
+                if (v > jump && v > smooth && !pruned(prm, g, c, b, B)) jump = v;
             }
             double pieces = dmin(ceil(jump / smooth), (double)subdiv);
             if (!(pieces > 1.0)) continue;
@@ -876,18 +889,61 @@ static int hidden_point(const double *prm, const Pose *P, double a, double b, in
     return stopped;
 }
 
-/* the fastest rate |Δq_j| / h [rad/rad] of the joints q1…q6 of branch b over cell c and over
- * its neighbouring cells whose far point is computed (M_b ≥ skip; both of cell c's are) */
-static double cell_rate(const Grid *g, int c, int b, double skip) {
-    double out = 0.0;
-    for (int k = c - 1; k <= c + 1; k++) {
-        if (k < 0 || k + 1 >= g->n) continue;
-        if (k != c && !(g->M[8 * (k == c - 1 ? k : k + 1) + b] >= skip)) continue;
-        double h = g->t[k + 1] - g->t[k];
-        if (!(h > 0.0)) continue;
-        for (int j = 0; j < 6; j++) out = dmax(out, fabs(turn(g, k, b, j)) / h);
+/* the rates |Δq_j| / h [rad/rad] of the joints q1…q6 of each branch over each cell whose ends
+ * are both computed (M_b ≥ skip), into rate ((n − 1) × 48; 0 elsewhere), and the fastest of
+ * each branch's six into top ((n − 1) × 8) */
+static void cell_rates(const Grid *g, double skip, double *rate, double *top) {
+    for (int c = 0; c + 1 < g->n; c++) {
+        double h = g->t[c + 1] - g->t[c];
+        for (int b = 0; b < 8; b++) {
+            int live = h > 0.0 && g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip;
+            double r = 0.0;
+            for (int j = 0; j < 6; j++) r = dmax(r, rate[48 * c + 6 * b + j] = live ? fabs(turn(g, c, b, j)) / h : 0.0);
+            top[8 * c + b] = r;
+        }
     }
-    return out;
+}
+
+/* intervals._window_span: where in cell c (ends computed, M_b of one sign at both) M_b of
+ * branch b can take the other sign, each joint's margin δ_j moving at most L_j = rate_safety ×
+ * its fastest chord rate over the cell and its computed neighbours. A window (M_b < 0 at
+ * both ends) needs every δ_j ≥ 0: δ_j(t0) < 0 puts it after t0 + |δ_j(t0)|/L_j, δ_j(t1) < 0
+ * before t1 − |δ_j(t1)|/L_j, and a negative reach or ψ term at both ends (their events are
+ * grid points, so their signs hold over a cell) rules it out; a gap (M_b ≥ 0 at both) needs
+ * one δ_j below 0: δ_j(t0) + δ_j(t1) < L_j h. Returns 1 with the span [*lo, *hi] to search
+ * and the largest L_j in *lip, else 0. */
+static int window_span(const double *prm, const Grid *g, const double *rate, int c, int b, double *lo, double *hi,
+                       double *lip) {
+    double skip = -prm[PRM_SKIP], t0 = g->t[c], t1 = g->t[c + 1], h = t1 - t0;
+    double m0 = g->M[8 * c + b], m1 = g->M[8 * (c + 1) + b];
+    const double *x0 = g->q + 56 * g->qi[c] + 7 * b, *x1 = g->q + 56 * g->qi[c + 1] + 7 * b;
+    int left = c > 0 && g->M[8 * (c - 1) + b] >= skip, right = c + 2 < g->n && g->M[8 * (c + 2) + b] >= skip;
+    double a = t0, e = t1, L = 0.0, j0 = INFINITY, j1 = INFINITY;
+    int gap = 0;
+    for (int j = 0; j < 6; j++) {
+        double r = rate[48 * c + 6 * b + j];
+        if (left) r = dmax(r, rate[48 * (c - 1) + 6 * b + j]);
+        if (right) r = dmax(r, rate[48 * (c + 1) + 6 * b + j]);
+        double Lj = prm[PRM_RATE] * r, d0 = jmargin(prm, j, x0[j]), d1 = jmargin(prm, j, x1[j]);
+        L = dmax(L, Lj);
+        j0 = dmin(j0, d0);
+        j1 = dmin(j1, d1);
+        if (m0 >= 0) {
+            gap |= d0 + d1 < Lj * h;
+            continue;
+        }
+        if (d0 < 0) a = Lj > 0.0 ? dmax(a, t0 - d0 / Lj) : INFINITY;
+        if (d1 < 0) e = Lj > 0.0 ? dmin(e, t1 + d1 / Lj) : -INFINITY;
+    }
+    *lip = L;
+    *lo = t0;
+    *hi = t1;
+    if (m0 >= 0) return gap;
+    if (m0 < j0 && m1 < j1) return 0; /* the reach or ψ term below 0 at both ends */
+    if (!(a <= e)) return 0;
+    *lo = a;
+    *hi = e;
+    return 1;
 }
 
 /* intervals._hidden: the extrema of M_b between grid points that change its sign (the
@@ -918,25 +974,32 @@ static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out, con
             if (hidden_point(prm, P, ta, tb, b, sign, lip, &x) && !vec_push(out, x)) return 0;
         }
     }
-    /* every cell whose ends have one feasibility, with every joint computed at both, where M_b,
-     * at rate_safety (PRM_RATE) × the fastest joint's rate over the cell and its computed neighbours,
-     * could take the other sign: the extremum test above reads M_b's own chords, which miss a
-     * window between two terms (a tent: one joint leaving its limit, another reaching one) */
-    double skip = -prm[PRM_SKIP];
+    /* every cell whose ends have one feasibility, with every joint computed at both, where M_b
+     * can take the other sign by the joints' rates (window_span): the extremum test above reads
+     * M_b's own chords, which miss a window between two terms (a tent: one joint leaving its
+     * limit while another reaches one) */
+    double skip = -prm[PRM_SKIP], *rate = malloc((size_t)(m - 1) * 56 * sizeof(double)), *top = rate + 48 * (m - 1);
+    if (!rate) return 0;
+    cell_rates(g, skip, rate, top);
     for (int c = 0; c + 1 < m; c++) {
         double h = g->t[c + 1] - g->t[c];
-        if (!(h > 0.0)) continue;
         for (int b = 0; b < 8; b++) {
-            double m0 = g->M[8 * c + b], m1 = g->M[8 * (c + 1) + b];
-            if (!(m0 >= skip && m1 >= skip) || ((m0 >= 0) != (m1 >= 0))) continue;
-            double lip = prm[PRM_RATE] * cell_rate(g, c, b, skip);
-            double sign = m0 < 0 ? 1.0 : -1.0;
-            if (sign * (m0 + m1) + lip * h < 0.0) continue; /* (M0 + M1 ± L h)/2 bounds the extremum */
+            double m0 = g->M[8 * c + b], m1 = g->M[8 * (c + 1) + b], lo, hi, lip, x;
+            if (!(m0 >= skip && m1 >= skip) || ((m0 >= 0) != (m1 >= 0)) || !(h > 0.0)) continue;
+            /* first the fastest joint's rate alone: a window (gap) needs (M0 + M1 ± L h)/2 ≥ 0 (< 0) */
+            double r = top[8 * c + b];
+            if (c > 0 && g->M[8 * (c - 1) + b] >= skip) r = dmax(r, top[8 * (c - 1) + b]);
+            if (c + 2 < m && g->M[8 * (c + 2) + b] >= skip) r = dmax(r, top[8 * (c + 1) + b]);
+            if ((m0 < 0 ? m0 + m1 : -(m0 + m1)) + prm[PRM_RATE] * r * h < 0.0) continue;
+            if (!window_span(prm, g, rate, c, b, &lo, &hi, &lip)) continue;
             if (B && pruned(prm, g, c, b, B)) continue;
-            double x;
-            if (hidden_point(prm, P, g->t[c], g->t[c + 1], b, sign, lip, &x) && !vec_push(out, x)) return 0;
+            if (hidden_point(prm, P, lo, hi, b, m0 < 0 ? 1.0 : -1.0, lip, &x) && !vec_push(out, x)) {
+                free(rate);
+                return 0;
+            }
         }
     }
+    free(rate);
     return 1;
 }
 
@@ -1139,12 +1202,26 @@ static int elbow_events(const double *prm, const Pose *P, const Grid *g, Vec *ou
     return okay;
 }
 
-/* 1 − |cos ψ| of elbow ie at q7 = t (step 4; ≥ 0: an arm plane exists), NaN where undefined */
-static double psi_margin(const double *prm, const Pose *P, double t, int ie) {
-    Elbow E;
-    elbow_at(prm, P, t, ie, &E);
-    double c = -E.w4y * E.wz / (E.w4x * E.hn);
-    return isfinite(c) ? 1.0 - fabs(c) : NAN;
+/* 1 − |cos ψ| of both elbows at q7 = t (step 4; ≥ 0: an arm plane exists; NaN where
+ * undefined) into f[2], by the quantities of point() that it needs */
+static void psi_margins(const double *prm, const Pose *P, double t, double f[2]) {
+    const double d3 = prm[0], a4 = prm[1], a5 = prm[2], d5 = prm[3], a7 = prm[4], K = prm[5], R4 = prm[6];
+    double c7 = cos(t), s7 = sin(t), W[3], z6[3], h[3];
+    for (int i = 0; i < 3; i++) {
+        W[i] = P->P7[i] - a7 * (c7 * P->x7[i] - s7 * P->y7[i]);
+        z6[i] = s7 * P->x7[i] + c7 * P->y7[i];
+    }
+    double r2 = dot(W, W), iwn = 1.0 / sqrt(r2), Wh[3] = {W[0] * iwn, W[1] * iwn, W[2] * iwn};
+    cross(z6, Wh, h);
+    double hn = sqrt(dot(h, h)), wz = dot(Wh, z6);
+    double xs = snap((r2 - K) / (2.0 * R4), prm[PRM_SNAP]), sx = sqrt(1.0 - xs * xs);
+    for (int ie = 0; ie < 2; ie++) {
+        double sxe = ie == 0 ? sx : -sx, cf = prm[PRM_CPHI4], sf = prm[PRM_SPHI4];
+        double c4 = cf * xs - sf * sxe, s4 = sf * xs + cf * sxe;
+        double px = a4 + a5 * c4 - d5 * s4, pz = d3 + a5 * s4 + d5 * c4;
+        double c = -(-px * s4 + pz * c4) * wz / ((px * c4 + pz * s4) * hn);
+        f[ie] = isfinite(c) ? 1.0 - fabs(c) : NAN;
+    }
 }
 
 /* intervals.psi_events: in every cell where 1 − |cos ψ| of an elbow changes sign (a branch of
@@ -1154,34 +1231,38 @@ static double psi_margin(const double *prm, const Pose *P, double t, int ie) {
  * k = 1…7, within the cell (w its width, uniform in √) into out */
 static int psi_events(const double *prm, const Pose *P, const Grid *g, Vec *out, const Bound *B) {
     double skip = -prm[PRM_SKIP], tol = prm[PRM_END_TOL];
-    int m = g->n;
+    int m = g->n, okay = 1;
     if (m < 2) return 1;
-    double *f = malloc((size_t)m * sizeof(double));
+    double *f = malloc((size_t)m * 2 * sizeof(double));
     unsigned char *live = malloc((size_t)m);
     if (!f || !live) {
         free(f), free(live);
         return 0;
     }
-    int okay = 1;
-    for (int ie = 0; ie < 2 && okay; ie++) {
-        for (int i = 0; i < m; i++) {
-            live[i] = 0;
-            for (int b = 4 * ie; b < 4 * ie + 4; b++) live[i] |= g->M[8 * i + b] >= skip;
-        }
-        for (int i = 0; i < m; i++)
-            f[i] = live[i] || (i > 0 && live[i - 1]) || (i + 1 < m && live[i + 1]) ? psi_margin(prm, P, g->t[i], ie) : NAN;
+    for (int i = 0; i < m; i++) {
+        live[i] = 0;
+        for (int b = 0; b < 8; b++) live[i] |= (g->M[8 * i + b] >= skip) << (b / 4);
+    }
+    for (int i = 0; i < m; i++) {
+        int near = live[i] | (i > 0 ? live[i - 1] : 0) | (i + 1 < m ? live[i + 1] : 0);
+        if (near) psi_margins(prm, P, g->t[i], f + 2 * i);
+        else f[2 * i] = f[2 * i + 1] = NAN;
+    }
+    for (int ie = 0; ie < 2 && okay; ie++)
         for (int c = 0; c + 1 < m && okay; c++) {
-            double f0 = f[c], f1 = f[c + 1];
-            if (!(live[c] || live[c + 1]) || !isfinite(f0) || !isfinite(f1) || (f0 >= 0) == (f1 >= 0)) continue;
+            double f0 = f[2 * c + ie], f1 = f[2 * (c + 1) + ie];
+            if (!((live[c] | live[c + 1]) >> ie & 1) || !isfinite(f0) || !isfinite(f1) || (f0 >= 0) == (f1 >= 0))
+                continue;
             if (B) {
                 int all = 1;
                 for (int b = 4 * ie; b < 4 * ie + 4 && all; b++) all = pruned(prm, g, c, b, B);
                 if (all) continue;
             }
-            double a = g->t[c], b = g->t[c + 1], w = b - a;
+            double a = g->t[c], b = g->t[c + 1], w = b - a, fx[2];
             for (int it = 0; it < 200 && fabs(b - a) >= tol; it++) {
-                double x = 0.5 * (a + b), fx = psi_margin(prm, P, x, ie);
-                if ((fx >= 0) == (f0 >= 0)) a = x;
+                double x = 0.5 * (a + b);
+                psi_margins(prm, P, x, fx);
+                if ((fx[ie] >= 0) == (f0 >= 0)) a = x;
                 else b = x;
             }
             double e = f0 >= 0 ? a : b;
@@ -1192,7 +1273,6 @@ static int psi_events(const double *prm, const Pose *P, const Grid *g, Vec *out,
                     if (g->t[c] < y && y < g->t[c + 1]) okay = vec_push(out, y);
                 }
         }
-    }
     free(f), free(live);
     return okay;
 }
@@ -1537,7 +1617,7 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
         b = dmin(b, r7 + r);
     }
     Scan sc;
-    Bound bound = {qr, wt, best.d};
+    Bound bound = {qr, wt, best.d, 0};
     if (!run_scan(prm, &P, a, b, n_grid, &sc, &bound)) {
         scan_free(&sc);
         return -1;

@@ -1,0 +1,130 @@
+"""PandaIK next to its limits: q2, q4, q6 within 1e-12 … 1e-3 of a limit (issue 18, family 2).
+
+There a feasible q7 window can be narrower than the scan's cells (two limits reached within
+1e-5 rad of q7, next to a ψ event where the joints turn at tens of rad per rad). For a seed q
+with some of q2, q4, q6 that close to a limit, and maybe q1, q3, q5, q7 too (Hypothesis across
+the ranges and the distances 1e-12 … 1e-3, on either side), and q_ref = q + noise (0.01 … 2 rad
+per joint) clipped to the limits, on example-robot-data's Panda and on its text as pybullet
+writes it (rounded constants, q4's upper limit 0):
+
+- q's own q7 lies in ``intervals(T)``, and ``solve_batch`` has a solution there (q is one);
+- ``nearest(T, q_ref)`` reproduces T (Pinocchio's forward kinematics), is within the limits,
+  and is no farther from q_ref than q nor than any solution of a dense scan of q7 (every
+  branch at 4001 evenly spaced q7, each solution checked in ``solve_batch``).
+"""
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import robot_urdf
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import planner as pl
+from planner.ik import PandaIK
+
+NEAR = (1, 3, 5)  # q2, q4, q6 (one at least next to a limit)
+OTHERS = (0, 2, 4, 6)  # q1, q3, q5, q7 (each may be)
+FAST = settings(
+    max_examples=15,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+SLOW = settings(
+    max_examples=400,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+
+
+def _pybullet(text: str) -> str:
+    """The URDF text as pybullet writes it: long decimals to 11 places, q4's upper limit 0."""
+    old = 'lower="-3.0718" upper="-0.0698"'
+    assert text.count(old) == 1
+    text = text.replace(old, 'lower="-3.0718" upper="0.0"')
+    return re.sub(r"-?\d+\.\d{12,}", lambda m: f"{float(m.group()):.11f}", text)
+
+
+@pytest.fixture(scope="module", params=["erd_link8", "erd_hand", "pybullet_link8"])
+def panda(request, tmp_path_factory):
+    path = robot_urdf("panda_description/urdf/panda.urdf")
+    if request.param.startswith("pybullet"):
+        text = _pybullet(Path(path).read_text())
+        path = str(tmp_path_factory.mktemp("panda") / "pybullet.urdf")
+        Path(path).write_text(text)
+        arm = pl.robots.from_urdf(path, tip="panda_link8")
+        assert arm.upper[3] == 0.0
+    else:
+        arm = pl.robots.from_urdf(path, tip="panda_hand" if request.param.endswith("hand") else "panda_link8")
+    return PandaIK(arm)
+
+
+@st.composite
+def near_limit_seeds(draw):
+    """Draw (u, side, gap, noise): each joint free or ``gap`` [rad] inside one of its limits.
+
+    u ∈ [0.01, 0.99]⁷ the position in each range; side (7,) ∈ {0, −1, +1} (free, near the
+    lower, near the upper limit; one of q2, q4, q6 at least not free), gap (7,) =
+    10^[−12, −3]; noise (7,) [rad] at one of 0.01, 0.05, 0.3, 2.
+    """
+    u = draw(st.lists(st.floats(0.01, 0.99), min_size=7, max_size=7))
+    near = draw(st.lists(st.sampled_from([0, -1, 1]), min_size=3, max_size=3).filter(any))
+    others = draw(st.lists(st.sampled_from([0, 0, -1, 1]), min_size=4, max_size=4))
+    side = np.zeros(7, dtype=int)
+    side[list(NEAR)], side[list(OTHERS)] = near, others
+    gap = draw(st.lists(st.floats(-12.0, -3.0), min_size=7, max_size=7))
+    scale = draw(st.sampled_from((0.01, 0.05, 0.3, 2.0)))
+    noise = draw(st.lists(st.floats(-1.0, 1.0), min_size=7, max_size=7))
+    return np.array(u), side, 10.0 ** np.array(gap), scale * np.array(noise)
+
+
+def seed_configuration(ik, u, side, gap) -> np.ndarray:
+    """Return q at fraction u of each range, or q_j ``gap``_j inside the limit ``side``_j names."""
+    lo, hi = ik.lower, ik.upper
+    q = lo + u * (hi - lo)
+    q = np.where(side < 0, lo + gap, q)
+    return np.where(side > 0, hi - gap, q)
+
+
+def dense_min(ik, T, q_ref, n: int = 4001) -> float:
+    """Return min |x − q_ref| over every verified solution x at n evenly spaced q7 in the limits."""
+    t = np.linspace(ik.lower[6], ik.upper[6], n)
+    Q, ok = ik.solve_batch(np.broadcast_to(T, (n, 4, 4)), t)
+    return float(np.linalg.norm(Q[ok] - q_ref, axis=1).min()) if ok.any() else math.inf
+
+
+def check_near_limits(ik, case) -> None:
+    u, side, gap, noise = case
+    arm = ik.arm
+    q = seed_configuration(ik, u, side, gap)
+    q_ref = np.clip(q + noise, ik.lower, ik.upper)
+    T = arm.fk(q)
+    # q is a solution at its own q7: some branch there is feasible, and q7 is in the intervals
+    assert ik.solve_batch(T[None], [q[6]])[1].any(), ("no solution at q's own q7", q.tolist())
+    ivs = ik.intervals(T)
+    assert any(lo - 1e-9 <= q[6] <= hi + 1e-9 for lo, hi in ivs), ("own q7 left out", q.tolist(), ivs)
+    s = ik.nearest(T, q_ref)
+    F = arm.fk(s)
+    assert np.linalg.norm(F[:3, 3] - T[:3, 3]) <= 1e-9 and np.abs(F[:3, :3] - T[:3, :3]).max() <= 1e-9
+    assert np.all(s >= ik.lower) and np.all(s <= ik.upper)
+    d = float(np.linalg.norm(s - q_ref))
+    assert d <= float(np.linalg.norm(q - q_ref)) + 1e-9, (q.tolist(), q_ref.tolist())
+    assert d <= dense_min(ik, T, q_ref) + 1e-9, (q.tolist(), q_ref.tolist())
+
+
+@FAST
+@given(case=near_limit_seeds())
+def test_nearest_and_intervals_next_to_the_limits(panda, case):
+    check_near_limits(panda, case)
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=near_limit_seeds())
+def test_nearest_and_intervals_next_to_the_limits_many(panda, case):
+    check_near_limits(panda, case)
