@@ -18,6 +18,10 @@ independent random in-limit q_ref (seeded):
   limits on, seeded at q_ref) solves the same poses: one IK solution per pose, not the
   nearest of all solutions, on an ETS built from the same joint placements.
 
+* with ``--interleaved N``: the three tips' ``nearest`` (random q_ref) and ``ik_LM`` timed in
+  turn on the same N poses (the flange poses are the same for every tip: a tip is a fixed
+  offset), so that a drift of the machine's load reads as no tip's cost (thread CPU time);
+
 * with ``--singular N``: on example-robot-data's URDF, the same text with pybullet's rounded
   constants (π/2 written 1.57079632679, long decimals to 11 places) and that with q4's upper
   limit 0, N seeds per singular family (q2 = 0, q4 at the stretched elbow, q4 = 0 where joint
@@ -203,6 +207,36 @@ def run_tip(tip: str, args) -> dict:
     return out
 
 
+def run_interleaved(n: int, seed: int) -> dict:
+    """Median thread CPU time [µs] of nearest (random q_ref) and ik_LM per tip, timed in turn per pose."""
+    arms = {tip: pl.robots.from_urdf(_urdf(), tip=tip) for tip in TIPS}
+    iks = {tip: PandaIK(arm) for tip, arm in arms.items()}
+    lms = {tip: _rtb_solver(arm) for tip, arm in arms.items()}
+    rng = np.random.default_rng(seed)
+    arm0 = arms[TIPS[0]]
+    Q = rng.uniform(arm0.lower, arm0.upper, (n, 7))
+    R = rng.uniform(arm0.lower, arm0.upper, (n, 7))
+    Ts = {tip: arm.fk_batch(Q) for tip, arm in arms.items()}
+    near: dict[str, list[float]] = {tip: [] for tip in TIPS}
+    lm: dict[str, list[float]] = {tip: [] for tip in TIPS}
+    load0 = os.getloadavg()
+    for i in range(n):
+        for tip in TIPS:
+            c0 = time.thread_time()
+            iks[tip].nearest(Ts[tip][i], R[i])
+            near[tip].append(time.thread_time() - c0)
+            solver = lms[tip]
+            if solver is not None:
+                c0 = time.thread_time()
+                solver[0](Ts[tip][i], R[i])
+                lm[tip].append(time.thread_time() - c0)
+    return {
+        "nearest": {tip: _median_us(v) for tip, v in near.items()},
+        "lm": {tip: _median_us(v) for tip, v in lm.items()},
+        "load": (load0, os.getloadavg()),
+    }
+
+
 def _variants(folder: Path) -> dict[str, PandaIK]:
     """PandaIK on example-robot-data's Panda URDF and on its text as pybullet writes it (tip panda_link8)."""
     text = Path(_urdf()).read_text()
@@ -265,6 +299,7 @@ def main(argv=None) -> None:
     parser.add_argument("--dense-points", type=int, default=100_001, help="q7 values of the dense scan")
     parser.add_argument("--reference", type=int, default=50, help="poses compared with the NumPy reference")
     parser.add_argument("--singular", type=int, default=200, help="seeds per singular family and URDF")
+    parser.add_argument("--interleaved", type=int, default=0, help="poses timed with the tips in turn")
     parser.add_argument("--seed", type=int, default=2026)
     args = parser.parse_args(argv)
     print(f"{os.cpu_count()} cores, shared; seed {args.seed}")
@@ -293,6 +328,15 @@ def main(argv=None) -> None:
             )
         else:
             print("  rtb ik_LM: roboticstoolbox-python not importable in this interpreter")
+    if args.interleaved:
+        r = run_interleaved(args.interleaved, args.seed)
+        (l0, l1) = r["load"]
+        print(
+            f"tips in turn on {args.interleaved} poses (thread CPU time, median; load average {l0[0]:.2f} "
+            f"at start, {l1[0]:.2f} at end):"
+        )
+        for tip in TIPS:
+            print(f"  {tip:15s} nearest {r['nearest'][tip]:.0f} us   rtb ik_LM {r['lm'][tip]:.0f} us")
     if args.singular:
         load0 = os.getloadavg()[0]
         print(f"singular families ({args.singular} seeds each; load average {load0:.2f}):")

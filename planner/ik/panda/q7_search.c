@@ -52,7 +52,8 @@
 #define PRM_NEAR_ELBOW 157
 #define PRM_SNAP 158
 #define PRM_RATE 159
-#define PRM_SIZE 160
+#define PRM_DISTINCT 160
+#define PRM_SIZE 161
 
 static const double TWO_PI = 6.283185307179586;
 static const double PI = 3.141592653589793;
@@ -455,9 +456,23 @@ static int cmp_double(const void *a, const void *b) {
     return (x > y) - (x < y);
 }
 
-/* merge the sorted values v (n) into the sorted grid, evaluating them (stable: a value equal
- * to a grid value goes after it, as numpy's stable argsort of the concatenation) */
-static int grid_merge(const double *prm, const Pose *P, Grid *g, const double *v, int m) {
+/* merge the sorted values v (*mp; filtered in place, *mp their count left) into the sorted grid,
+ * evaluating them, but
+ * those within distinct (PRM_DISTINCT) of a grid value or of the value before (intervals._distinct:
+ * two points a rounding apart make the nearest search's local minima rounding); stable, as
+ * numpy's stable argsort of the concatenation */
+static int grid_merge(const double *prm, const Pose *P, Grid *g, double *v, int *mp) {
+    double tol = prm[PRM_DISTINCT];
+    int kept = 0, m = *mp;
+    for (int k = 0, i = 0; k < m; k++) { /* both sorted */
+        while (i < g->n && g->t[i] < v[k]) i++;
+        double gap = INFINITY;
+        if (i < g->n) gap = g->t[i] - v[k];
+        if (i > 0) gap = dmin(gap, v[k] - g->t[i - 1]);
+        if (kept > 0) gap = dmin(gap, v[k] - v[kept - 1]);
+        if (gap > tol) v[kept++] = v[k];
+    }
+    m = *mp = kept;
     if (m <= 0) return 1;
     int n = g->n;
     if (!grid_reserve(g, n + m)) return 0;
@@ -529,7 +544,7 @@ static int grid_values(const double *prm, const Pose *P, double a, double b, int
     qsort(t, n, sizeof(double), cmp_double);
     int m = 0;
     for (int i = 0; i < n; i++)
-        if (m == 0 || t[i] != t[m - 1]) t[m++] = t[i];
+        if (m == 0 || t[i] - t[m - 1] > prm[PRM_DISTINCT]) t[m++] = t[i];
     return m;
 }
 
@@ -723,7 +738,7 @@ static int build_grid_pruned(const double *prm, const Pose *P, double a, double 
         }
         if (need) left[n_need++] = left[k];
     }
-    int okay = grid_merge(prm, P, g, left, n_need);
+    int okay = grid_merge(prm, P, g, left, &n_need);
     free(left);
     return okay;
 }
@@ -775,9 +790,9 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B) {
         int n_add = add.n;
         if (okay && n_add) {
             qsort(add.v, n_add, sizeof(double), cmp_double);
-            okay = grid_merge(prm, P, g, add.v, n_add);
-            fresh = okay ? calloc((size_t)g->n, 1) : NULL;
-            okay = okay && fresh;
+            okay = grid_merge(prm, P, g, add.v, &n_add);
+            fresh = okay && n_add ? calloc((size_t)g->n, 1) : NULL;
+            okay = okay && (fresh || !n_add);
             for (int i = 0, k = 0; okay && i < g->n && k < n_add; i++) { /* both sorted */
                 while (k < n_add && add.v[k] < g->t[i]) k++;
                 fresh[i] = k < n_add && add.v[k] == g->t[i];
@@ -885,7 +900,7 @@ static int hidden_point(const double *prm, const Pose *P, double a, double b, in
     Objective o = {prm, P, br, sign, NULL, NULL, lip};
     double fmin;
     int stopped;
-    *x = brent_min(neg_margin, &o, a, b, prm[PRM_XTOL], 100, margin_flips, &fmin, &stopped);
+    *x = brent_min(neg_margin, &o, a, b, prm[PRM_END_TOL], 100, margin_flips, &fmin, &stopped);
     return stopped;
 }
 
@@ -1090,26 +1105,33 @@ static double segment_gap(const double *u, const double *v) {
     return hypot(u[0] + s * d0, u[1] + s * d1);
 }
 
+/* |q2| of curve c's live shoulder branch (the flip s = +1 where it is live, else s = −1) at grid
+ * point j, ∞ where neither is; its branch in *b */
+static double curve_q2(const Grid *g, int j, int c, double skip, int *b) {
+    const double *Mj = g->M + 8 * j;
+    *b = Mj[2 * c] >= skip ? 2 * c : Mj[2 * c + 1] >= skip ? 2 * c + 1 : -1;
+    return *b < 0 ? INFINITY : fabs(g->q[56 * g->qi[j] + 7 * *b + 1]);
+}
+
 static int shoulder_events(const double *prm, const Pose *P, const Grid *g, Vec *out) {
     double skip = -prm[PRM_SKIP], cont = prm[PRM_CONT];
     int m = g->n, iters = (int)prm[PRM_POLE_ITERS];
     for (int c = 0; c < 4; c++) {
-        int b0 = 2 * c, b1 = 2 * c + 1;
+        int b0 = 2 * c, bj[3];
         for (int i = 0; i < m; i++) {
             double a2[3], rv[3][2];
-            for (int k = -1; k <= 1; k++) {
-                int j = i + k;
-                a2[k + 1] = INFINITY;
-                if (j < 0 || j >= m) continue;
-                const double *Mj = g->M + 8 * j, *qj = g->q + 56 * g->qi[j];
-                int b = Mj[b0] >= skip ? b0 : Mj[b1] >= skip ? b1 : -1;
-                if (b < 0) continue;
-                a2[k + 1] = fabs(qj[7 * b + 1]);
-                double s2 = sin(qj[7 * b + 1]); /* r = sin q2 (cos q1, sin q1), either flip */
-                rv[k + 1][0] = s2 * cos(qj[7 * b]);
-                rv[k + 1][1] = s2 * sin(qj[7 * b]);
+            a2[1] = curve_q2(g, i, c, skip, &bj[1]);
+            if (!(a2[1] < prm[PRM_NEAR_POLE])) continue;
+            a2[0] = i > 0 ? curve_q2(g, i - 1, c, skip, &bj[0]) : INFINITY;
+            a2[2] = i + 1 < m ? curve_q2(g, i + 1, c, skip, &bj[2]) : INFINITY;
+            if (a2[0] < a2[1] || a2[2] < a2[1]) continue;
+            for (int k = 0; k <= 2; k++) { /* r = sin q2 (cos q1, sin q1), either flip */
+                if (!isfinite(a2[k])) continue;
+                const double *qj = g->q + 56 * g->qi[i + k - 1] + 7 * bj[k];
+                double s2 = sin(qj[1]);
+                rv[k][0] = s2 * cos(qj[0]);
+                rv[k][1] = s2 * sin(qj[0]);
             }
-            if (!(a2[1] < prm[PRM_NEAR_POLE]) || a2[0] < a2[1] || a2[2] < a2[1]) continue;
             /* r's chords to the neighbours pass no nearer to 0 than 2 far: no event here */
             double gap = a2[1];
             for (int k = 0; k <= 2; k += 2)
@@ -1290,13 +1312,13 @@ static int run_scan(const double *prm, const Pose *P, double a, double b, int n_
            elbow_events(prm, P, &sc->g, &pole) && psi_events(prm, P, &sc->g, &pole, B);
     if (okay && pole.n) {
         qsort(pole.v, pole.n, sizeof(double), cmp_double);
-        okay = grid_merge(prm, P, &sc->g, pole.v, pole.n);
+        okay = grid_merge(prm, P, &sc->g, pole.v, &pole.n);
     }
     free(pole.v);
     okay = okay && hidden(prm, P, &sc->g, &extra, B);
     if (okay && extra.n) {
         qsort(extra.v, extra.n, sizeof(double), cmp_double);
-        okay = grid_merge(prm, P, &sc->g, extra.v, extra.n);
+        okay = grid_merge(prm, P, &sc->g, extra.v, &extra.n);
     }
     free(extra.v);
     if (!okay) return 0;
