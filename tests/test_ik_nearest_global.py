@@ -71,17 +71,6 @@ def dense_min(ik, T, q_ref, lo: float, hi: float, n: int) -> float:
     return float(np.linalg.norm(q[ok] - q_ref, axis=1).min())
 
 
-def panda_window_found(ik, T, q) -> bool:
-    """Say whether the Panda's intervals hold q's own q7 on q's branch.
-
-    Where they do not (a window narrower than the scan resolves, next to several limits: the
-    known defect pinned by test_panda_intervals_miss_a_window), nearest cannot be held to q.
-    """
-    X, ok = ik.solve_batch(T[None], [q[6]])
-    own = [b for b in range(8) if ok[0, b] and np.abs(X[0, b] - q).max() < 1e-6]
-    return any(lo <= q[6] <= hi for b in own for lo, hi in ik.intervals(T, branch=b))
-
-
 def check_global(arm, ik, case, lo: float, hi: float, n: int, *, usable=None, tol=None) -> None:
     """Check nearest's answer against q and the dense scan of the parameter over [lo, hi].
 
@@ -112,7 +101,7 @@ def panda_case(request):
 
 def panda_check(panda_case, case, n=4001):
     arm, ik = panda_case
-    check_global(arm, ik, case, arm.lower[6], arm.upper[6], n, usable=panda_window_found)
+    check_global(arm, ik, case, arm.lower[6], arm.upper[6], n)
 
 
 def test_panda_nearest_next_to_an_interval_end(panda_case):

@@ -98,7 +98,7 @@ _POLE_ITERS = 8
 _POLE_FAR = 0.05  # ε at the closest approach above which the grid resolves the turn of q1 itself
 _POLE_MIN = 1e-13  # rad: ε/k below this puts every tan-spaced point on q7* itself
 _NEAR_ELBOW = 0.1  # m: a grid minimum of |g| (closed_form.elbow_g) below this is searched likewise
-_DISTINCT = 1e-14  # rad: a new grid point this close to another is left out (it adds nothing but rounding)
+_DISTINCT = 1e-14  # rad: of the grid and its events, a point this close to the one before is left out
 _RATE_SAFETY = 2.0  # a cell's hidden-window test takes M_b's slope as this × its fastest joint's chord rate
 
 
@@ -178,25 +178,10 @@ def _grid(p: PandaParams, R7, P7, a: float, b: float, n_grid: int) -> np.ndarray
     near = (reach_events(p, R7, P7, elbow=True)[:, None] + np.concatenate([-offsets, offsets])).ravel()
     ev = np.concatenate([ev, near])
     ev = ev[(ev > a) & (ev < b)]
+    # two points a rounding apart (a grid point at −4e-16 beside an event at 0) make nearest's
+    # local-minimum test a rounding: the minimum in the cell beyond went unsearched
     u = np.unique(np.concatenate([t, ev]))
     return u[np.concatenate([[True], np.diff(u) > _DISTINCT])]
-
-
-def _distinct(t: np.ndarray, new: np.ndarray) -> np.ndarray:
-    """Return the sorted values of ``new`` farther than ``_DISTINCT`` from each other and from t (sorted).
-
-    Two grid points a rounding apart make the nearest search's local minima meaningless (which
-    of the two is lower is rounding) and their cells empty.
-    """
-    new = np.sort(np.asarray(new, dtype=float))
-    if not new.size:
-        return new
-    new = new[np.concatenate([[True], np.diff(new) > _DISTINCT])]
-    if not t.size:
-        return new
-    j = np.searchsorted(t, new)
-    gap = np.minimum(np.abs(new - t[np.maximum(j - 1, 0)]), np.abs(t[np.minimum(j, t.size - 1)] - new))
-    return new[gap > _DISTINCT]
 
 
 def _pole_rd(p: PandaParams, R7, P7, x: float, b: int) -> tuple[np.ndarray, np.ndarray]:
@@ -393,17 +378,12 @@ def _subdivide(p, R7, P7, t, q, M):
         cells = np.flatnonzero(pieces > 1)
         if not cells.size:
             break
-        new = _distinct(
-            t,
-            np.concatenate(
-                [
-                    t[c] + (t[c + 1] - t[c]) * (np.arange(1, k) / k)
-                    for c, k in zip(cells, pieces[cells], strict=True)
-                ]
-            ),
+        new = np.concatenate(
+            [
+                t[c] + (t[c + 1] - t[c]) * (np.arange(1, k) / k)
+                for c, k in zip(cells, pieces[cells], strict=True)
+            ]
         )
-        if not new.size:
-            break
         qn, Mn = evaluate(p, R7, P7, new)
         order = np.argsort(np.concatenate([t, new]), kind="stable")
         t = np.concatenate([t, new])[order]
@@ -566,14 +546,13 @@ def scan(p: PandaParams, R7: np.ndarray, P7: np.ndarray, *, window=None, n_grid:
     pole = np.concatenate(
         [shoulder_events(p, R7, P7, t, q, M), elbow_events(p, R7, P7, t), psi_events(p, R7, P7, t, M)]
     )
-    pole = _distinct(t, pole)
     if pole.size:
         qe, Me = evaluate(p, R7, P7, pole)
         order = np.argsort(np.concatenate([t, pole]), kind="stable")
         t = np.concatenate([t, pole])[order]
         q = np.concatenate([q, qe])[order]
         M = np.concatenate([M, Me])[order]
-    extra = _distinct(t, _hidden(p, R7, P7, t, q, M))
+    extra = _hidden(p, R7, P7, t, q, M)
     if extra.size:
         qe, Me = evaluate(p, R7, P7, extra)
         order = np.argsort(np.concatenate([t, extra]), kind="stable")

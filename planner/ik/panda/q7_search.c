@@ -456,23 +456,9 @@ static int cmp_double(const void *a, const void *b) {
     return (x > y) - (x < y);
 }
 
-/* merge the sorted values v (*mp; filtered in place, *mp their count left) into the sorted grid,
- * evaluating them, but
- * those within distinct (PRM_DISTINCT) of a grid value or of the value before (intervals._distinct:
- * two points a rounding apart make the nearest search's local minima rounding); stable, as
- * numpy's stable argsort of the concatenation */
-static int grid_merge(const double *prm, const Pose *P, Grid *g, double *v, int *mp) {
-    double tol = prm[PRM_DISTINCT];
-    int kept = 0, m = *mp;
-    for (int k = 0, i = 0; k < m; k++) { /* both sorted */
-        while (i < g->n && g->t[i] < v[k]) i++;
-        double gap = INFINITY;
-        if (i < g->n) gap = g->t[i] - v[k];
-        if (i > 0) gap = dmin(gap, v[k] - g->t[i - 1]);
-        if (kept > 0) gap = dmin(gap, v[k] - v[kept - 1]);
-        if (gap > tol) v[kept++] = v[k];
-    }
-    m = *mp = kept;
+/* merge the sorted values v (n) into the sorted grid, evaluating them (stable: a value equal
+ * to a grid value goes after it, as numpy's stable argsort of the concatenation) */
+static int grid_merge(const double *prm, const Pose *P, Grid *g, const double *v, int m) {
     if (m <= 0) return 1;
     int n = g->n;
     if (!grid_reserve(g, n + m)) return 0;
@@ -544,7 +530,7 @@ static int grid_values(const double *prm, const Pose *P, double a, double b, int
     qsort(t, n, sizeof(double), cmp_double);
     int m = 0;
     for (int i = 0; i < n; i++)
-        if (m == 0 || t[i] - t[m - 1] > prm[PRM_DISTINCT]) t[m++] = t[i];
+        if (m == 0 || t[i] - t[m - 1] > prm[PRM_DISTINCT]) t[m++] = t[i]; /* intervals._DISTINCT */
     return m;
 }
 
@@ -738,7 +724,7 @@ static int build_grid_pruned(const double *prm, const Pose *P, double a, double 
         }
         if (need) left[n_need++] = left[k];
     }
-    int okay = grid_merge(prm, P, g, left, &n_need);
+    int okay = grid_merge(prm, P, g, left, n_need);
     free(left);
     return okay;
 }
@@ -790,9 +776,9 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B) {
         int n_add = add.n;
         if (okay && n_add) {
             qsort(add.v, n_add, sizeof(double), cmp_double);
-            okay = grid_merge(prm, P, g, add.v, &n_add);
-            fresh = okay && n_add ? calloc((size_t)g->n, 1) : NULL;
-            okay = okay && (fresh || !n_add);
+            okay = grid_merge(prm, P, g, add.v, n_add);
+            fresh = okay ? calloc((size_t)g->n, 1) : NULL;
+            okay = okay && fresh;
             for (int i = 0, k = 0; okay && i < g->n && k < n_add; i++) { /* both sorted */
                 while (k < n_add && add.v[k] < g->t[i]) k++;
                 fresh[i] = k < n_add && add.v[k] == g->t[i];
@@ -1312,13 +1298,13 @@ static int run_scan(const double *prm, const Pose *P, double a, double b, int n_
            elbow_events(prm, P, &sc->g, &pole) && psi_events(prm, P, &sc->g, &pole, B);
     if (okay && pole.n) {
         qsort(pole.v, pole.n, sizeof(double), cmp_double);
-        okay = grid_merge(prm, P, &sc->g, pole.v, &pole.n);
+        okay = grid_merge(prm, P, &sc->g, pole.v, pole.n);
     }
     free(pole.v);
     okay = okay && hidden(prm, P, &sc->g, &extra, B);
     if (okay && extra.n) {
         qsort(extra.v, extra.n, sizeof(double), cmp_double);
-        okay = grid_merge(prm, P, &sc->g, extra.v, &extra.n);
+        okay = grid_merge(prm, P, &sc->g, extra.v, extra.n);
     }
     free(extra.v);
     if (!okay) return 0;
