@@ -13,8 +13,9 @@ These steps differ in how, not in what they find: the C refines an interval end 
 Illinois regula falsi (the reference bisects; both stop on a bracket below 1e-13 rad around
 the same change of sign), runs Brent's method for the hidden-window and nearest searches
 (the reference takes golden sections), stopping a hidden-window search at the first point
-of the other feasibility or where M_b, at 8 times its steeper grid slope, cannot reach 0
-over the bracket left. For ``nearest`` the C also prunes: with the smallest D of a feasible
+of the other feasibility (to 1e-13 rad) or where M_b, at 8 times its steeper grid slope (a
+cell's search: twice its joints' fastest chord rate), cannot reach 0 over the bracket left.
+For ``nearest`` the C also prunes: with the smallest D of a feasible
 point so far as an upper bound of the answer's, a cell of a branch whose lower bound of D
 exceeds it is not subdivided, searched for hidden windows, nor has its interval ends
 refined, nor a nearest search over it run, and the grid is evaluated every other point
