@@ -3,7 +3,8 @@
 The searches of the closed-form IKs (``planner/ik/armar/theta1_search.c``,
 ``planner/ik/panda/q7_search.c``, ``planner/ik/srs/srs_search.c``), the bounded
 Levenberg–Marquardt of the numeric IK (``planner/ik/numeric_lm.c``) and the proxy distances of
-the collision model (``planner/collision/distance.c``) are built into the package as plain
+the collision model (``planner/collision/distance.c``) and the collision rows of the controller
+(``planner/control/damper_kernel.c``) are built into the package as plain
 shared libraries (``_<name>*.so`` beside the source, loaded
 with ctypes by :func:`planner._native.load_library`), so a wheel carries them and a
 machine without a C compiler at run time still runs the compiled paths. Each library also gets
@@ -25,6 +26,7 @@ KERNELS = {
     "planner/ik/srs/srs_search.c": "-O2",
     "planner/ik/numeric_lm.c": "-O2",
     "planner/collision/distance.c": "-O3",
+    "planner/control/damper_kernel.c": "-O2",
 }
 
 

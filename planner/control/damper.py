@@ -64,6 +64,7 @@ from planner._checks import MAX_LENGTH, MIN_LENGTH, check_count, check_positive
 from planner._silence import silenced
 from planner.collision.certificate import displacement_weights
 from planner.collision.exact import DISTANCE_TOL
+from planner.control.row_loops import RowLoops, library
 from planner.errors import InfeasibleProblem, InvalidInput
 
 __all__ = [
@@ -93,10 +94,7 @@ BRAKE_RATE = 100.0
 #: Times a step that is not proven free is halved before the controller stops.
 HALVINGS = 4
 
-_min, _sum = np.minimum.reduce, np.add.reduce  # without ndarray's Python wrappers (hot loop)
-_NO_ROWS, _NO_RHS = np.zeros((0, 0)), np.zeros(0)
-_NO_ROWS.setflags(write=False)
-_NO_RHS.setflags(write=False)
+_min = np.minimum.reduce  # without ndarray's Python wrappers (hot loop)
 
 
 def sphere_weights(arm) -> np.ndarray:
@@ -233,6 +231,7 @@ class Damper:
                 displacement_weights(model, arm.lower, arm.upper),
             )
         self.R, self.key, self.W = weights
+        # each exact pair's proxy pairs are consecutive in model.proxy_pairs: exact_of is non-decreasing
         self.exact_of = np.array([p.pair for p in model.proxy_pairs], dtype=np.int64)
         P = len(model.proxy_pairs)
         moves = np.zeros(self.R.shape[0] * (arm.n + 1), dtype=bool)
@@ -241,11 +240,10 @@ class Damper:
         self.n = arm.n
         self.kernel = model.kernel
         self.acc = np.zeros(self.R.shape[0] * (arm.n + 1))  # accumulated bounds, flat (S·(n + 1),)
-        self.d0 = np.full(P, np.inf)
         self.due = np.full(P, np.inf)  # a_p at which the pair's bound may reach d_i: a⁰ + d⁰ − d_i
-        self.current = np.zeros(0, dtype=np.int64)  # the pairs evaluated at θ_t, their d and J
-        self.current_d = np.zeros(0)
-        self.current_J = np.zeros((0, arm.n))
+        rule = (d_influence, d_safe, self.inv_span, self.gain, self.keep, rows_per_pair)
+        # the pairs evaluated at θ_t, their d and J: loops.current, current_d, current_J
+        self.loops = RowLoops(self.R, self.key, self.exact_of, self.acc, self.due, library(), rule=rule)
         self.stale = False
         self.exact_now: dict[int, float] = {}  # exact pair → ℓ at θ_t
         self.evaluations = self.exact_checks = 0
@@ -256,8 +254,8 @@ class Damper:
 
     # -- evaluations --------------------------------------------------------------------------
     def _evaluate(self, q: np.ndarray, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(d, J) of the proxy pairs ``idx`` at q (a checked, contiguous float (n,))."""
-        out = self.kernel.distances(q, idx.astype(np.int32))
+        """(d, J) of the proxy pairs ``idx`` (int32) at q (a checked, contiguous float (n,))."""
+        out = self.kernel.distances(q, idx)
         if out is None:  # not finite or beyond the bound: the public method says why
             self.model.signed_distances(q, pairs=idx)
             raise InvalidInput(f"q: the collision model refused {q.tolist()}")
@@ -269,11 +267,10 @@ class Damper:
 
     def _store(self, idx: np.ndarray, d: np.ndarray, J: np.ndarray, a: np.ndarray) -> None:
         """Record the evaluation (d, J) of pairs ``idx`` at accumulated bounds a; the current set."""
-        self.d0[idx] = d
         due = a + d
         due -= self.d_i
         self.due[idx] = due
-        self.current, self.current_d, self.current_J = idx, d, J
+        self.loops.set_current(idx, d, J)
 
     def _exact(self, q: np.ndarray, pairs) -> dict[int, float]:
         """ℓ_e = coal's distance − DISTANCE_TOL of the exact pairs at q (a proven lower bound)."""
@@ -296,7 +293,7 @@ class Damper:
                 f"{self.margin:g} m): the controller cannot start there",
                 status="start_in_collision",
             )
-        idx = self.moving
+        idx = self.moving.astype(np.int32)
         d, J = self._evaluate(q0, idx)
         self._store(idx, d, J, self.acc[self.key[idx]])
 
@@ -313,47 +310,14 @@ class Damper:
         """
         if self.stale:  # a perturbation moved the arm: evaluate what may have come in range
             a = self.acc[self.key]
-            due = np.flatnonzero(a >= self.due)
+            due = np.flatnonzero(a >= self.due).astype(np.int32)
             d, J = self._evaluate(theta, due)
             self._store(due, d, J, a[due])
             self.stale = False
-        d = self.current_d
-        near = np.flatnonzero(d < self.d_i)  # positions in the current set
-        if near.size == 0:
-            return _NO_ROWS, _NO_RHS
-        self.active_steps += 1
-        A = self.current_J[near]
-        # b = (1 − λdt) J θ̇_t + λdt · v*(d) dt, capped at 0; v*(d)/ξ = −u/(1 − u|u|³)
-        u = d[near]
-        u -= self.d_s
-        u *= self.inv_span
-        b = u * u
-        b *= b
-        np.copysign(b, u, out=b)
-        b -= 1.0
-        np.divide(u, b, out=b)
-        b *= self.gain
-        if self.keep:
-            b += self.keep * (A @ velocity)
-        np.minimum(b, 0.0, out=b)
-        # min over the box of J_p Δθ = J_p c − |J_p| r, c and r the box's centre and half-widths
-        floor = A @ (0.5 * (lb + ub))
-        floor -= np.abs(A) @ (0.5 * (ub - lb))
-        live = np.flatnonzero(b > floor)
-        if live.size < near.size:
-            near, A, b = near[live], A[live], b[live]
-        if near.size > self.rows_per_pair:
-            e = self.exact_of[self.current[near]]
-            if np.bincount(e).max() > self.rows_per_pair:  # keep the nearest of each exact pair
-                order = np.lexsort((d[near], e))
-                e = e[order]
-                new = np.empty(e.size, dtype=bool)
-                new[0], new[1:] = True, e[1:] != e[:-1]
-                starts = np.flatnonzero(new)
-                rank = np.arange(e.size) - starts[np.cumsum(new) - 1]
-                keep = order[rank < self.rows_per_pair]
-                A, b = A[keep], b[keep]
-        self.max_rows = max(self.max_rows, int(b.size))
+        A, b = self.loops.rows(velocity, lb, ub)
+        if b.size:
+            self.active_steps += 1
+            self.max_rows = max(self.max_rows, int(b.size))
         return A, b
 
     def admit(self, theta: np.ndarray, step: np.ndarray) -> bool:
@@ -361,23 +325,15 @@ class Damper:
 
         Returns False, with the reason in :attr:`unproven`, when it is not proven.
         """
-        size = np.abs(step)
-        D = displacements(self.R, size).ravel()
-        acc1 = self.acc + D
-        a1 = acc1[self.key]
-        cand = np.flatnonzero(a1 >= self.due)  # the others stay ≥ d_i on the whole segment
-        q1 = theta + step
+        loops = self.loops
+        m = loops.scan(theta, step)
+        cand, q1 = loops.cand[:m], loops.q1
         d1, J1 = self._evaluate(q1, cand)
-        a1 = a1[cand]
-        U = D[self.key[cand]]
-        lo = self.due[cand] + self.d_i  # the bound at θ_t: d⁰ − (a − a⁰) = due + d_i − a, a = a¹ − U
-        lo += U
-        lo -= a1
-        seg = np.maximum(0.5 * (lo + d1 - U), np.maximum(lo, d1) - U)
-        least = float(_min(seg)) if seg.size else math.inf
+        least = loops.segment(d1)
         bound = min(self.d_i, least)
         exact_next: dict[int, float] = {}
         if least <= self.margin:  # the proxy cannot prove these exact pairs: measure them exactly
+            seg = loops.seg[:m]
             weak = seg <= self.margin
             bound = min(self.d_i, float(seg[~weak].min(initial=np.inf)))
             pairs = np.unique(self.exact_of[cand[weak]])
@@ -385,7 +341,7 @@ class Damper:
             if missing:
                 self.exact_now.update(self._exact(theta, missing))
             exact_next = self._exact(q1, pairs)
-            for e, U_e in zip(pairs, self.W[pairs] @ size, strict=True):
+            for e, U_e in zip(pairs, self.W[pairs] @ np.abs(step), strict=True):
                 la, lb = self.exact_now[int(e)], exact_next[int(e)]
                 seg_e = max(0.5 * (la + lb - U_e), max(la, lb) - U_e)
                 if not seg_e > self.margin:
@@ -397,14 +353,13 @@ class Damper:
                     return False
                 bound = min(bound, seg_e)
         self.min_bound = min(self.min_bound, bound)
-        self.acc = acc1
-        self._store(cand, d1, J1, a1)
+        loops.commit(d1, J1)
         self.exact_now = exact_next
         return True
 
     def displaced(self, dq: np.ndarray, theta: np.ndarray) -> bool:
         """Account for a perturbation Δq (the arm moved to θ); False when θ is in contact."""
-        self.acc = self.acc + displacements(self.R, np.abs(dq)).ravel()
+        self.acc += displacements(self.R, np.abs(dq)).ravel()  # in place: the loops hold it
         self.exact_now = {}
         self.stale = True
         return not self.model.in_collision(theta)

@@ -581,6 +581,7 @@ class _Projection:
         if self.qp is not None:
             self.wx_qp = np.zeros(m) if mode == "joint" else wx
             self.P_buf, self.c_buf = np.empty((n, n)), np.empty(n)
+            self.lb_buf, self.ub_buf = np.empty(n), np.empty(n)
             self.wth_qp = None if self.r_fixed is None else 1.0 / self.r_fixed  # eq. 12's: per step
             if mode == "joint":
                 self.wth_qp = np.ones(n)
@@ -616,7 +617,8 @@ class _Projection:
             self.wth_qp = self.w_x / np.maximum(ratio, _JLA_FLOOR * self.gamma)
         joint = self.zeros_n if self.mode == "cartesian" else d
         P, c = _qp_problem(J, e, joint, self.wth_qp, self.wx_qp, out_P=self.P_buf, out_c=self.c_buf)
-        lb, ub = self.lower - theta, self.upper - theta
+        lb = np.subtract(self.lower, theta, out=self.lb_buf)  # the rollout's buffers (the QPs
+        ub = np.subtract(self.upper, theta, out=self.ub_buf)  # keep their addresses)
         if self.vstep is not None:
             np.maximum(lb, -self.vstep, out=lb)
             np.minimum(ub, self.vstep, out=ub)

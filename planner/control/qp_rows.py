@@ -24,11 +24,14 @@ one. If neither gives a verified answer, :meth:`RowsQP.solve` raises
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from planner._qp_solvers import settings
 from planner._silence import silenced
 from planner.control.qp import BOUND_TOL
+from planner.control.row_loops import Addresses, address, library
 from planner.errors import InvalidInput, SolverError
 
 __all__ = ["RowsQP", "kkt_rows", "ROW_SOLVERS", "ROW_TOL", "STATIONARITY_TOL"]
@@ -42,6 +45,14 @@ STATIONARITY_TOL = 1e-8
 _DAQP_SETTINGS = settings("projection", "daqp")
 _INF = 1e30  # what DAQP reads as an infinite bound
 _min, _max = np.minimum.reduce, np.maximum.reduce  # without ndarray's Python wrappers (hot loop)
+#: The failed test of :func:`_kkt` (codes 1 … 5), formatted with its values and the tolerance.
+_REASONS = {
+    1: "bound exceeded by {0:.1e} rad",
+    2: "row violated by {1:.1e} m",
+    3: "a multiplier of the wrong sign or on an inactive bound",
+    4: "a row multiplier on an inactive row",
+    5: "stationarity residual {2:.1e} > {4:.0e} × {3:.1e}",
+}
 
 
 def kkt_rows(P, c, x, lb, ub, A, b, lam_box, lam_row) -> str | None:
@@ -51,21 +62,34 @@ def kkt_rows(P, c, x, lb, ub, A, b, lam_box, lam_row) -> str | None:
     multipliers in DAQP's convention (negative at a lower bound or a row, positive at an
     upper bound). Unchecked: the caller built the arrays.
     """
+    code, values = _kkt(P, c, x, lb, ub, A, b, np.concatenate([lam_box, lam_row]))
+    return None if code == 0 else _REASONS[code].format(*values, STATIONARITY_TOL)
+
+
+def _kkt(P, c, x, lb, ub, A, b, lam) -> tuple[int, tuple]:
+    """Check :func:`kkt_rows` with λ = [λ_box (n), λ_row (R)]: (0 or the failed test, values).
+
+    The tests in order: 1 bounds, 2 rows, 3 the multipliers' signs on the box, 4 on the rows,
+    5 stationarity; the values (bound excess, row violation, stationarity residual, its scale)
+    as far as the check got (NaN beyond). The compiled kernel's ``dk_kkt`` is the same check.
+    """
+    n = c.size
+    lam_box, lam_row = lam[:n], lam[n:]
     below, above = x - lb, ub - x
     excess = -float(_min(np.minimum(below, above)))
     if not excess <= BOUND_TOL:  # also NaN
-        return f"bound exceeded by {excess:.1e} rad"
+        return 1, (excess, math.nan, math.nan, math.nan)
     slack = A @ x
     slack -= b
-    low = float(_min(slack))
+    low = float(_min(slack)) if slack.size else math.inf
     if not low >= -ROW_TOL:
-        return f"row violated by {-low:.1e} m"
+        return 2, (excess, -low, math.nan, math.nan)
     # a multiplier that is not zero sits on its active side: λ < 0 at lb (or a row), λ > 0 at ub
     off = np.where(lam_box < 0.0, below, np.where(lam_box > 0.0, above, 0.0))
-    if float(_max(off)) > BOUND_TOL or float(_max(lam_row)) > 0.0:
-        return "a multiplier of the wrong sign or on an inactive bound"
-    if float(_max(np.where(lam_row < 0.0, slack, 0.0))) > ROW_TOL:
-        return "a row multiplier on an inactive row"
+    if float(_max(off)) > BOUND_TOL or float(_max(lam_row, initial=-math.inf)) > 0.0:
+        return 3, (excess, -low, math.nan, math.nan)
+    if float(_max(np.where(lam_row < 0.0, slack, 0.0), initial=-math.inf)) > ROW_TOL:
+        return 4, (excess, -low, math.nan, math.nan)
     g = P @ x
     scale = max(float(_max(np.abs(c))), float(_max(np.abs(g))))
     g += c
@@ -73,27 +97,34 @@ def kkt_rows(P, c, x, lb, ub, A, b, lam_box, lam_row) -> str | None:
     g += lam_row @ A
     residual = float(_max(np.abs(g)))
     if not residual <= STATIONARITY_TOL * scale:
-        return f"stationarity residual {residual:.1e} > {STATIONARITY_TOL:.0e} × {scale:.1e}"
-    return None
+        return 5, (excess, -low, residual, scale)
+    return 0, (excess, -low, residual, scale)
 
 
-def _daqp(P, c, lb, ub, A, b):
-    """DAQP: (x, λ_box, λ_row) in its own convention. Raises SolverError on a failure flag."""
+def _unit(A, b) -> tuple[np.ndarray, np.ndarray]:
+    """Each row of A (R, n) and b_r divided by ‖a_r‖, rows of norm ≤ 1e-12 left out (NumPy)."""
+    norm = np.sqrt(np.einsum("ij,ij->i", A, A))
+    keep = norm > 1e-12
+    if not keep.all():
+        A, b, norm = A[keep], b[keep], norm[keep]
+    return A / norm[:, None], b / norm
+
+
+def _daqp(P, c, lb, ub, A, b, upper, lower, sense):
+    """DAQP: (x, λ (n + R,)) in its own convention; ``upper``, ``lower``, ``sense`` (n + R,) filled.
+
+    Raises SolverError on a failure flag.
+    """
     import daqp
 
-    n, R = c.shape[0], b.shape[0]
-    upper = np.concatenate([ub, np.full(R, _INF)])
-    lower = np.concatenate([lb, b])
-    sense = np.zeros(n + R, dtype=np.int32)
     x, _, flag, info = daqp.solve(P, c, A, upper, lower, sense, **_DAQP_SETTINGS)
     if flag < 1:
         raise SolverError(f"DAQP exitflag {flag}", status=str(flag), solver="daqp")
-    lam = np.asarray(info["lam"], dtype=float)
-    return np.asarray(x, dtype=float), lam[:n], lam[n:]
+    return x, info["lam"]
 
 
-def _quadprog(P, c, lb, ub, A, b):
-    """Solve with quadprog on Cᵀx ≥ b₀ with C = [I, −I, Aᵀ]: (x, λ_box, λ_row) in DAQP's convention."""
+def _quadprog(P, c, lb, ub, A, b, upper, lower, sense):
+    """Solve with quadprog on Cᵀx ≥ b₀ with C = [I, −I, Aᵀ]: (x, λ (n + R,)) in DAQP's convention."""
     import quadprog
 
     n = c.shape[0]
@@ -104,7 +135,7 @@ def _quadprog(P, c, lb, ub, A, b):
     except ValueError as exc:
         raise SolverError(f"quadprog: {exc}", solver="quadprog") from None
     lagr = np.asarray(lagr, dtype=float)
-    return np.asarray(x, dtype=float), lagr[n : 2 * n] - lagr[:n], -lagr[2 * n :]
+    return np.asarray(x, dtype=float), np.concatenate([lagr[n : 2 * n] - lagr[:n], -lagr[2 * n :]])
 
 
 _BACKENDS = {"daqp": _daqp, "quadprog": _quadprog}
@@ -133,6 +164,22 @@ class RowsQP:
         self.name, self.n = solver, n
         self.order = (solver, *(s for s in ROW_SOLVERS if s != solver))
         self.fallbacks = 0
+        self.lib = library()
+        self._kkt_out = np.zeros(4)
+        self._pinned = Addresses(4)  # P, c, lb, ub: the projection's buffers
+        self._capacity = -1
+        self._grow(16)
+
+    def _grow(self, rows: int) -> None:
+        """Buffers for up to ``rows`` rows: the unit rows, DAQP's bounds and senses."""
+        if rows <= self._capacity:
+            return
+        n = self.n
+        self._capacity = rows
+        self._A, self._b = np.zeros((rows, n)), np.zeros(rows)
+        self._upper, self._lower = np.full(n + rows, _INF), np.zeros(n + rows)
+        self._sense = np.zeros(n + rows, dtype=np.int32)
+        self._fixed = (address(self._A), address(self._b), address(self._kkt_out))
 
     def solve(self, P, c, lb, ub, A, b) -> np.ndarray:
         """Return the verified minimizer x (n,) (clipped into the box by ≤ 1e-9 rad).
@@ -142,27 +189,49 @@ class RowsQP:
         b_r ≤ 0 it holds for every x). Raises SolverError when no solver gives a verified
         answer.
         """
-        norm = np.sqrt(np.einsum("ij,ij->i", A, A))
-        keep = norm > 1e-12
-        if not keep.all():
-            A, b, norm = A[keep], b[keep], norm[keep]
-        A, b = A / norm[:, None], b / norm
+        n, lib = self.n, self.lib
+        self._grow(b.size)
+        if lib is None:
+            A, b = _unit(A, b)
+        else:
+            A, b = np.ascontiguousarray(A, dtype=float), np.ascontiguousarray(b, dtype=float)
+            UA, Ub, _ = self._fixed
+            rows = lib.dk_unit(b.size, n, address(A), address(b), UA, Ub) if b.size else 0
+            A, b = self._A[:rows], self._b[:rows]
+        R = b.size
+        upper, lower, sense = self._upper[: n + R], self._lower[: n + R], self._sense[: n + R]
+        upper[:n], lower[:n], lower[n:] = ub, lb, b
         statuses = []
         for k, name in enumerate(self.order):
             try:
                 with silenced():
-                    x, lam_box, lam_row = _BACKENDS[name](P, c, lb, ub, A, b)
+                    x, lam = _BACKENDS[name](P, c, lb, ub, A, b, upper, lower, sense)
             except (SolverError, ImportError) as exc:
                 statuses.append(f"{name}: {exc}")
                 continue
-            why = kkt_rows(P, c, x, lb, ub, A, b, lam_box, lam_row)
-            if why is None:
+            code, values = self._check(P, c, x, lb, ub, A, b, lam)
+            if code == 0:
                 self.fallbacks += k > 0
                 return np.minimum(np.maximum(x, lb), ub)
-            statuses.append(f"{name}: {why}")
+            statuses.append(f"{name}: " + _REASONS[code].format(*values, STATIONARITY_TOL))
         raise SolverError(
             "no solver found a verified solution of the projection QP with collision rows: "
             + "; ".join(statuses),
             status="; ".join(statuses),
             solver=self.name,
         )
+
+    def _check(self, P, c, x, lb, ub, A, b, lam) -> tuple[int, tuple]:
+        """:func:`_kkt`, in the compiled kernel when there is one."""
+        x, lam = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(lam, dtype=float)
+        if self.lib is None or x.shape != c.shape or lam.shape != (c.size + b.size,):
+            return _kkt(P, c, x, lb, ub, A, b, lam)
+        pin, (UA, Ub, out) = self._pinned, self._fixed  # A, b: the unit rows in self._A, self._b
+        P, c = np.ascontiguousarray(P, dtype=float), np.ascontiguousarray(c, dtype=float)
+        lb, ub = np.ascontiguousarray(lb, dtype=float), np.ascontiguousarray(ub, dtype=float)
+        code = self.lib.dk_kkt(
+            self.n, b.size, pin(0, P), pin(1, c), address(x), pin(2, lb), pin(3, ub), UA, Ub,
+            address(lam), BOUND_TOL, ROW_TOL, STATIONARITY_TOL, out,
+        )  # fmt: skip
+        o = self._kkt_out
+        return int(code), (float(o[0]), float(o[1]), float(o[2]), float(o[3]))
