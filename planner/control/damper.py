@@ -94,8 +94,6 @@ BRAKE_RATE = 100.0
 #: Times a step that is not proven free is halved before the controller stops.
 HALVINGS = 4
 
-_min = np.minimum.reduce  # without ndarray's Python wrappers (hot loop)
-
 
 def sphere_weights(arm) -> np.ndarray:
     """Return R (S, n) [m/rad]: R[s, j − 1] ≥ |∂c_s/∂θ_j| for joints j ≤ m_s, 0 for j > m_s.
@@ -259,17 +257,15 @@ class Damper:
         if out is None:  # not finite or beyond the bound: the public method says why
             self.model.signed_distances(q, pairs=idx)
             raise InvalidInput(f"q: the collision model refused {q.tolist()}")
-        d, J = out
         self.evaluations += idx.size
-        if d.size:
-            self.min_distance = min(self.min_distance, float(_min(d)))
-        return d, J
+        return out
 
     def _store(self, idx: np.ndarray, d: np.ndarray, J: np.ndarray, a: np.ndarray) -> None:
         """Record the evaluation (d, J) of pairs ``idx`` at accumulated bounds a; the current set."""
         due = a + d
         due -= self.d_i
         self.due[idx] = due
+        self.loops.refresh()
         self.loops.set_current(idx, d, J)
 
     def _exact(self, q: np.ndarray, pairs) -> dict[int, float]:
@@ -295,6 +291,7 @@ class Damper:
             )
         idx = self.moving.astype(np.int32)
         d, J = self._evaluate(q0, idx)
+        self.min_distance = min(self.min_distance, float(d.min(initial=np.inf)))
         self._store(idx, d, J, self.acc[self.key[idx]])
 
     def rows(
@@ -312,6 +309,7 @@ class Damper:
             a = self.acc[self.key]
             due = np.flatnonzero(a >= self.due).astype(np.int32)
             d, J = self._evaluate(theta, due)
+            self.min_distance = min(self.min_distance, float(d.min(initial=np.inf)))
             self._store(due, d, J, a[due])
             self.stale = False
         A, b = self.loops.rows(velocity, lb, ub)
@@ -329,29 +327,33 @@ class Damper:
         m = loops.scan(theta, step)
         cand, q1 = loops.cand[:m], loops.q1
         d1, J1 = self._evaluate(q1, cand)
-        least = loops.segment(d1)
+        least, nearest, taken = loops.segment(d1, J1, self.margin)
+        self.min_distance = min(self.min_distance, nearest)
         bound = min(self.d_i, least)
-        exact_next: dict[int, float] = {}
-        if least <= self.margin:  # the proxy cannot prove these exact pairs: measure them exactly
-            seg = loops.seg[:m]
-            weak = seg <= self.margin
-            bound = min(self.d_i, float(seg[~weak].min(initial=np.inf)))
-            pairs = np.unique(self.exact_of[cand[weak]])
-            missing = [int(e) for e in pairs if int(e) not in self.exact_now]
-            if missing:
-                self.exact_now.update(self._exact(theta, missing))
-            exact_next = self._exact(q1, pairs)
-            for e, U_e in zip(pairs, self.W[pairs] @ np.abs(step), strict=True):
-                la, lb = self.exact_now[int(e)], exact_next[int(e)]
-                seg_e = max(0.5 * (la + lb - U_e), max(la, lb) - U_e)
-                if not seg_e > self.margin:
-                    names = self.model.pairs[int(e)].names
-                    self.unproven = (
-                        f"no step is proven free: pair {names[0]}–{names[1]} (exact bound "
-                        f"{seg_e * 1e3:.3g} mm over the step, margin {self.margin * 1e3:g} mm)"
-                    )
-                    return False
-                bound = min(bound, seg_e)
+        if taken:  # proven on the proxy alone, and taken
+            self.min_bound = min(self.min_bound, bound)
+            self.exact_now = {}
+            return True
+        # the proxy cannot prove these exact pairs: measure them exactly
+        seg = loops.seg[:m]
+        weak = seg <= self.margin
+        bound = min(self.d_i, float(seg[~weak].min(initial=np.inf)))
+        pairs = np.unique(self.exact_of[cand[weak]])
+        missing = [int(e) for e in pairs if int(e) not in self.exact_now]
+        if missing:
+            self.exact_now.update(self._exact(theta, missing))
+        exact_next = self._exact(q1, pairs)
+        for e, U_e in zip(pairs, self.W[pairs] @ np.abs(step), strict=True):
+            la, lb = self.exact_now[int(e)], exact_next[int(e)]
+            seg_e = max(0.5 * (la + lb - U_e), max(la, lb) - U_e)
+            if not seg_e > self.margin:
+                names = self.model.pairs[int(e)].names
+                self.unproven = (
+                    f"no step is proven free: pair {names[0]}–{names[1]} (exact bound "
+                    f"{seg_e * 1e3:.3g} mm over the step, margin {self.margin * 1e3:g} mm)"
+                )
+                return False
+            bound = min(bound, seg_e)
         self.min_bound = min(self.min_bound, bound)
         loops.commit(d1, J1)
         self.exact_now = exact_next

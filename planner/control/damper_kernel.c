@@ -10,14 +10,40 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* The proxy pairs grouped by key: the pairs of key k are order[start[k]] … order[start[k+1] − 1],
+   and mindue[k] ≤ due_p for each of them (the least; +inf for none). A pair is a candidate when
+   its accumulated bound a_p = acc1[key_p] ≥ due_p, so a key with acc1[k] < mindue[k] has none. */
+typedef struct {
+    const int *start;   /* SN + 1 */
+    const int *order;   /* P */
+    double *mindue;     /* SN */
+    unsigned long long *bits; /* (P + 63) / 64: the candidates' flags, scratch */
+    unsigned char *dirty;     /* SN: scratch, zero between calls */
+    int *keys;                /* SN: scratch */
+} Groups;
+
+/* mindue[k] = min over the pairs of key k of due (all keys when keys is NULL, else the nk keys). */
+void dk_mindue(int SN, const double *due, const Groups *g, int nk, const int *keys) {
+    const int count = keys ? nk : SN;
+    for (int i = 0; i < count; ++i) {
+        const int k = keys ? keys[i] : i;
+        double least = INFINITY;
+        for (int j = g->start[k]; j < g->start[k + 1]; ++j) {
+            const double v = due[g->order[j]];
+            if (v < least) least = v;
+        }
+        g->mindue[k] = least;
+    }
+}
+
 /* D[t, k] = Σ_{j > k} R[t, j − 1] |Δθ_j| (S × (n + 1), D[t, n] = 0, summed from j = n down, as
    NumPy's cumsum of the reversed row), acc1 = acc + D, q1 = θ + Δθ; then the pairs p whose
    accumulated bound a_p = acc1[key_p] may reach d_i (a_p ≥ due_p), in increasing p: cand, their
    a_p (a1) and their displacement bounds over the step U_p = D[key_p]. Returns their count. */
 int dk_scan(int S, int n, const double *R, const double *theta, const double *step, const double *acc,
-            double *acc1, double *D, double *q1, int P, const int *key, const double *due, int *cand,
-            double *a1, double *U) {
-    const int n1 = n + 1;
+            double *acc1, double *D, double *q1, int P, const int *key, const double *due, const Groups *g,
+            int *cand, double *a1, double *U) {
+    const int n1 = n + 1, SN = S * (n + 1), words = (P + 63) / 64;
     for (int j = 0; j < n; ++j) q1[j] = theta[j] + step[j];
     for (int t = 0; t < S; ++t) {
         const double *r = R + (size_t)t * n;
@@ -29,25 +55,59 @@ int dk_scan(int S, int n, const double *R, const double *theta, const double *st
             row[j] = sum;
         }
     }
-    for (int i = 0; i < S * n1; ++i) acc1[i] = acc[i] + D[i];
+    for (int i = 0; i < SN; ++i) acc1[i] = acc[i] + D[i];
+    memset(g->bits, 0, (size_t)words * sizeof(unsigned long long));
+    for (int k = 0; k < SN; ++k) {
+        const double a = acc1[k];
+        if (!(a >= g->mindue[k])) continue;
+        for (int j = g->start[k]; j < g->start[k + 1]; ++j) {
+            const int p = g->order[j];
+            if (a >= due[p]) g->bits[p >> 6] |= 1ULL << (p & 63);
+        }
+    }
     int count = 0;
-    for (int p = 0; p < P; ++p) {
-        const double a = acc1[key[p]];
-        if (a >= due[p]) {
+    for (int w = 0; w < words; ++w) {
+        unsigned long long b = g->bits[w];
+        while (b) {
+            const int p = w * 64 + __builtin_ctzll(b);
             cand[count] = p;
-            a1[count] = a;
+            a1[count] = acc1[key[p]];
             U[count] = D[key[p]];
             ++count;
+            b &= b - 1;
         }
     }
     return count;
 }
 
+/* Take the step: due_p = a1 + d¹ − d_i for the candidates, acc ← acc1 (SN entries), and the
+   groups' mindue of their keys. */
+void dk_commit(int m, const int *cand, const double *d1, const double *a1, double d_i, double *due, int SN,
+               double *acc, const double *acc1, const int *key, const Groups *g) {
+    int nk = 0;
+    for (int i = 0; i < m; ++i) {
+        double v = a1[i] + d1[i];
+        v -= d_i;
+        due[cand[i]] = v;
+        const int k = key[cand[i]];
+        if (!g->dirty[k]) {
+            g->dirty[k] = 1;
+            g->keys[nk++] = k;
+        }
+    }
+    dk_mindue(SN, due, g, nk, g->keys);
+    for (int i = 0; i < nk; ++i) g->dirty[g->keys[i]] = 0;
+    memcpy(acc, acc1, (size_t)SN * sizeof(double));
+}
+
 /* The bound of each candidate over the segment: ℓ⁰ = due + d_i + U − a1 (its bound at θ_t), then
-   max((ℓ⁰ + d¹ − U)/2, max(ℓ⁰, d¹) − U) into seg. Returns the least (+inf for none). */
-double dk_segment(int m, const int *cand, const double *d1, const double *a1, const double *U,
-                  const double *due, double d_i, double *seg) {
-    double least = INFINITY;
+   max((ℓ⁰ + d¹ − U)/2, max(ℓ⁰, d¹) − U) into seg; out[0] the least (+inf for none), out[1] the
+   least d¹. When the least is above the margin the step is proven on the proxy alone and taken
+   at once (dk_commit): returns 1; else 0 (the caller decides, and commits if it proves it). */
+int dk_segment(int m, const int *cand, const double *d1, const double *a1, const double *U, double *due,
+               double d_i, double margin, double *seg, int SN, double *acc, const double *acc1, const int *key,
+               const Groups *g, double *out) {
+    double least = INFINITY, nearest = INFINITY;
     for (int i = 0; i < m; ++i) {
         double lo = due[cand[i]] + d_i;
         lo += U[i];
@@ -56,19 +116,13 @@ double dk_segment(int m, const int *cand, const double *d1, const double *a1, co
         const double end = (lo > d1[i] ? lo : d1[i]) - U[i];
         seg[i] = mid > end ? mid : end;
         if (seg[i] < least) least = seg[i];
+        if (d1[i] < nearest) nearest = d1[i];
     }
-    return least;
-}
-
-/* Take the step: due_p = a1 + d¹ − d_i for the candidates, acc ← acc1 (SN entries). */
-void dk_commit(int m, const int *cand, const double *d1, const double *a1, double d_i, double *due, int SN,
-               double *acc, const double *acc1) {
-    for (int i = 0; i < m; ++i) {
-        double v = a1[i] + d1[i];
-        v -= d_i;
-        due[cand[i]] = v;
-    }
-    memcpy(acc, acc1, (size_t)SN * sizeof(double));
+    out[0] = least;
+    out[1] = nearest;
+    if (!(least > margin)) return 0;
+    dk_commit(m, cand, d1, a1, d_i, due, SN, acc, acc1, key, g);
+    return 1;
 }
 
 typedef struct {

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 
+import daqp
 import numpy as np
 
 from planner._qp_solvers import settings
@@ -115,8 +116,6 @@ def _daqp(P, c, lb, ub, A, b, upper, lower, sense):
 
     Raises SolverError on a failure flag.
     """
-    import daqp
-
     x, _, flag, info = daqp.solve(P, c, A, upper, lower, sense, **_DAQP_SETTINGS)
     if flag < 1:
         raise SolverError(f"DAQP exitflag {flag}", status=str(flag), solver="daqp")

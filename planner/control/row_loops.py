@@ -46,11 +46,13 @@ def library():
         lib = load_library(SOURCE, "damper_kernel", flags=_FLAGS, what=what)
         if lib is not None:
             ptr, i32, dbl = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
-            lib.dk_scan.argtypes = [i32, i32, ptr, ptr, ptr, ptr, ptr, ptr, ptr, i32, ptr, ptr, ptr, ptr, ptr]
+            lib.dk_mindue.argtypes = [i32, ptr, ptr, i32, ptr]
+            lib.dk_mindue.restype = None
+            lib.dk_scan.argtypes = [i32, i32, ptr, ptr, ptr, ptr, ptr, ptr, ptr, i32] + [ptr] * 6
             lib.dk_scan.restype = i32
-            lib.dk_segment.argtypes = [i32, ptr, ptr, ptr, ptr, ptr, dbl, ptr]
-            lib.dk_segment.restype = dbl
-            lib.dk_commit.argtypes = [i32, ptr, ptr, ptr, dbl, ptr, i32, ptr, ptr]
+            lib.dk_segment.argtypes = [i32, ptr, ptr, ptr, ptr, ptr, dbl, dbl, ptr, i32] + [ptr] * 5
+            lib.dk_segment.restype = i32
+            lib.dk_commit.argtypes = [i32, ptr, ptr, ptr, dbl, ptr, i32, ptr, ptr, ptr, ptr]
             lib.dk_commit.restype = None
             lib.dk_rows.argtypes = [i32, i32, ptr, ptr, ptr, ptr, ptr, ptr, ptr, dbl, dbl, dbl, dbl, dbl, i32]
             lib.dk_rows.argtypes += [ptr, ptr, ptr, ptr]
@@ -72,6 +74,12 @@ def address(a: np.ndarray) -> int:
         return _addressof(_from_buffer(a))  # type: ignore[arg-type]  # an ndarray exports a buffer
     except (TypeError, ValueError, BufferError):  # read-only or empty
         return a.ctypes.data
+
+
+class _Groups(ctypes.Structure):
+    """The C ``Groups`` of damper_kernel.c (field for field): the proxy pairs grouped by key."""
+
+    _fields_ = [(name, ctypes.c_void_p) for name in ("start", "order", "mindue", "bits", "dirty", "keys")]
 
 
 class Addresses:
@@ -139,16 +147,39 @@ class RowLoops:
         self.A, self.b, self.pick = np.zeros((P, self.n)), np.zeros(P), np.zeros(P, dtype=np.int32)
         self.near = np.zeros(P, dtype=_NEAR)
         self.vec = np.zeros((3, self.n))  # θ, Δθ, θ̇ copied for the kernel
+        self.out = np.zeros(2)  # the least bound and the least d¹ of the last segment
         self.pinned = Addresses(2)  # lb, ub: the projection's buffers
         self.count = 0
         self.current, self.current_d, self.current_J = self.cand[:0], np.zeros(0), np.zeros((0, self.n))
         self._d1 = 0  # the address of the last segment's d¹
         self._current = (0, 0, 0)  # the addresses of the current set, d and J
         if lib is not None:
+            self._groups(SN)
             names = ("R", "key", "exact_of", "acc", "due", "acc1", "D", "q1", "cand", "spare", "a1", "U")
-            names += ("seg", "A", "b", "pick", "near")
+            names += ("seg", "A", "b", "pick", "near", "out")
             self._p = {name: address(getattr(self, name)) for name in names}
             self._vec = [address(row) for row in self.vec]
+
+    def _groups(self, SN: int) -> None:
+        """Group the pairs by key for the kernel (its scan skips the keys none of whose pairs is due)."""
+        order = np.argsort(self.key, kind="stable")
+        start = np.searchsorted(self.key[order], np.arange(SN + 1))
+        self.group_arrays = (
+            start.astype(np.int32),
+            order.astype(np.int32),
+            np.full(SN, np.inf),  # mindue
+            np.zeros((self.key.size + 63) // 64, dtype=np.uint64),  # flags
+            np.zeros(SN, dtype=np.uint8),  # dirty
+            np.zeros(SN, dtype=np.int32),  # keys
+        )
+        self.group = _Groups(*(address(a) for a in self.group_arrays))
+        self._group = ctypes.addressof(self.group)
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Recompute the groups' least thresholds after ``due`` was written outside the kernel."""
+        if self.lib is not None:
+            self.lib.dk_mindue(self.acc.size, address(self.due), self._group, 0, None)
 
     def set_current(self, idx: np.ndarray, d: np.ndarray, J: np.ndarray) -> None:
         """Make the pairs ``idx`` (int32 (m,)), evaluated at θ_t (d (m,), J (m, n)), the current set."""
@@ -179,13 +210,17 @@ class RowLoops:
             self.vec[0], self.vec[1] = theta, step
             m = self.lib.dk_scan(
                 self.S, self.n, p["R"], v[0], v[1], p["acc"], p["acc1"], p["D"], p["q1"],
-                self.key.size, p["key"], p["due"], p["cand"], p["a1"], p["U"],
+                self.key.size, p["key"], p["due"], self._group, p["cand"], p["a1"], p["U"],
             )  # fmt: skip
         self.count = m
         return m
 
-    def segment(self, d1: np.ndarray) -> float:
-        """Each candidate's bound over the segment into ``seg`` (d1: their distances after it); the least."""
+    def segment(self, d1: np.ndarray, J1: np.ndarray, margin: float) -> tuple[float, float, bool]:
+        """Bound each candidate over the segment (into ``seg``; d1, J1 its distances and Jacobians after it).
+
+        Returns (the least bound, the least d1, taken): when the least bound is above ``margin``
+        the step is proven on the proxy alone and taken at once (:meth:`commit`).
+        """
         m, d_i = self.count, self.rule[0]
         if self.lib is None:
             lo = self.due[self.cand[:m]] + d_i  # the bound at θ_t: due + d_i − (a1 − U)
@@ -194,10 +229,23 @@ class RowLoops:
             lo -= self.a1[:m]
             seg = np.maximum(0.5 * (lo + d1 - U), np.maximum(lo, d1) - U)
             self.seg[:m] = seg
-            return float(_min(seg)) if m else math.inf
-        p = self._p
-        self._d1 = address(d1) if m else 0
-        return float(self.lib.dk_segment(m, p["cand"], self._d1, p["a1"], p["U"], p["due"], d_i, p["seg"]))
+            least, nearest = (float(_min(seg)), float(_min(d1))) if m else (math.inf, math.inf)
+            taken = least > margin
+            if taken:
+                self._thresholds(d1)
+        else:
+            p, out = self._p, self.out
+            self._d1 = address(d1) if m else 0
+            taken = bool(
+                self.lib.dk_segment(
+                    m, p["cand"], self._d1, p["a1"], p["U"], p["due"], d_i, margin, p["seg"],
+                    self.acc.size, p["acc"], p["acc1"], p["key"], self._group, p["out"],
+                )
+            )  # fmt: skip
+            least, nearest = float(out[0]), float(out[1])
+        if taken:
+            self._taken(d1, J1)
+        return least, nearest, taken
 
     def commit(self, d1: np.ndarray, J1: np.ndarray) -> None:
         """Take the scanned step (after :meth:`segment` on d1): due = a1 + d1 − d_i, acc ← acc + D.
@@ -206,14 +254,30 @@ class RowLoops:
         """
         m, d_i = self.count, self.rule[0]
         if self.lib is None:
-            due = self.a1[:m] + d1
-            due -= d_i
-            self.due[self.cand[:m]] = due
-            self.acc[:] = self.acc1
+            self._thresholds(d1)
+        else:
+            p = self._p
+            self.lib.dk_commit(
+                m, p["cand"], self._d1, p["a1"], d_i, p["due"], self.acc.size, p["acc"], p["acc1"], p["key"],
+                self._group,
+            )  # fmt: skip
+        self._taken(d1, J1)
+
+    def _thresholds(self, d1: np.ndarray) -> None:
+        """Commit in NumPy: due of the candidates = a1 + d1 − d_i, acc ← acc + D."""
+        m = self.count
+        due = self.a1[:m] + d1
+        due -= self.rule[0]
+        self.due[self.cand[:m]] = due
+        self.acc[:] = self.acc1
+
+    def _taken(self, d1: np.ndarray, J1: np.ndarray) -> None:
+        """Make the committed candidates, their d1 and J1, the current set."""
+        m = self.count
+        if self.lib is None:
             self.set_current(self.cand[:m].copy(), d1, J1)
             return
         p = self._p
-        self.lib.dk_commit(m, p["cand"], self._d1, p["a1"], d_i, p["due"], self.acc.size, p["acc"], p["acc1"])
         self.cand, self.spare = self.spare, self.cand  # the candidates become the current set
         p["cand"], p["spare"] = p["spare"], p["cand"]
         J1 = np.asfortranarray(J1)
