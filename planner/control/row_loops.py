@@ -248,7 +248,7 @@ class RowLoops:
         return least, nearest, taken
 
     def commit(self, d1: np.ndarray, J1: np.ndarray) -> None:
-        """Take the scanned step (after :meth:`segment` on d1): due = a1 + d1 − d_i, acc ← acc + D.
+        """Take the scanned step: due = a1 + d1 − d_i (d1: the candidates' distances after it), acc ← acc + D.
 
         The candidates, their d1 and J1 (m, n) become the current set.
         """
@@ -257,6 +257,7 @@ class RowLoops:
             self._thresholds(d1)
         else:
             p = self._p
+            self._d1 = address(d1) if m else 0
             self.lib.dk_commit(
                 m, p["cand"], self._d1, p["a1"], d_i, p["due"], self.acc.size, p["acc"], p["acc1"], p["key"],
                 self._group,
