@@ -24,12 +24,20 @@ Rows, all in this one run on this machine:
   ``ConfigurationLimit``, DAQP through qpsolvers) with ``SelfCollisionBarrier`` over the
   same exact pairs (the Pinocchio GeometryModel of benchmarks/collision.py: the arm's meshes
   as convex hulls, the scene's primitives on the world frame, the pairs of the model; pink's
-  barrier is for smooth convex shapes) + integration, timed step by step. mink's
-  ``CollisionAvoidanceLimit`` needs MuJoCo and a MuJoCo model of this Panda: not run.
+  barrier is for smooth convex shapes) + integration, timed step by step;
+* **mink** (where it installs): ``solve_ik`` (the same ``FrameTask``, ``ConfigurationLimit``,
+  ``VelocityLimit`` at the arm's limits, DAQP) with ``CollisionAvoidanceLimit`` over the same
+  exact pairs (d_min = d_s = 1 cm, detection distance = d_i = 8 cm), on MuJoCo's import of the
+  same URDF (its collision meshes, which MuJoCo collides as convex hulls) with the scene's
+  primitives added as world geoms + ``integrate_inplace``, timed step by step. (MuJoCo
+  Menagerie's Panda is not used: the ``mujoco-menagerie`` package downloads its models from
+  GitHub at first use, which this offline machine cannot; the same URDF also keeps the arms
+  identical.)
 
-Per row: step time median / mean / 90th percentile [µs] (wall clock), the mean CPU time
-per step (``time.thread_time`` over the whole rollout, sample recording included: less
-inflated by other jobs than the wall clock), the steps taken, **steps in
+Per row: the median CPU time of a step (``time.thread_time``; for our controller a second,
+identical rollout whose step clock reads it: less inflated by other jobs than the wall clock),
+the step time median / mean / 90th percentile [µs] (wall clock), the mean CPU time per step
+(``time.thread_time`` over the whole rollout, sample recording included), the steps taken, **steps in
 contact** (the exact model, ``CollisionModel.in_collision_batch``, at 10 points of every
 straight segment between samples: 10 × steps configurations), **limit violations** (samples
 beyond a position limit or a velocity limit), the smallest exact clearance measured at the
@@ -55,6 +63,7 @@ import platform
 import time
 import warnings
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
@@ -62,7 +71,7 @@ import pinocchio as pin
 import planner as pl
 from planner.collision import Scene
 from planner.collision.model import CollisionModel
-from planner.control import MultiReferential
+from planner.control import MultiReferential, multireferential
 from planner.control.damper import Damper
 from planner.control.qp_rows import RowsQP
 
@@ -115,7 +124,7 @@ def _outcome(arm, cm, traj_q: np.ndarray, traj_qd: np.ndarray, targets, steps: i
     }
 
 
-def _run(arm, cm, targets, steps: int, rows: bool) -> dict:
+def _run(arm, cm, targets, steps: int, rows: bool, *, cpu_clock: bool = True) -> dict:
     ctrl = MultiReferential(
         arm, "hybrid-jla", projection="qp", solver="daqp", go="smooth", collision=cm if rows else None
     )
@@ -124,9 +133,17 @@ def _run(arm, cm, targets, steps: int, rows: bool) -> dict:
     traj = ctrl.reach(READY, targets[0], steps=steps, switches=switches, stop=False, timing=True)
     cpu = (time.thread_time() - clock) / max(len(traj) - 1, 1) * 1e6
     step = traj.extras["step_time"][1:] * 1e6
+    again = traj
+    if cpu_clock:
+        multireferential.time = SimpleNamespace(perf_counter=time.thread_time)  # the step clock on CPU
+        try:
+            again = ctrl.reach(READY, targets[0], steps=steps, switches=switches, stop=False, timing=True)
+        finally:
+            multireferential.time = time
     record = traj.info.get("collision") or {}
     return {
         "row": "QP (daqp) + collision rows" if rows else "QP (daqp), no rows",
+        "cpu_median": float(np.median(again.extras["step_time"][1:])) * 1e6,
         "median": float(np.median(step)),
         "mean": float(np.mean(step)),
         "p90": float(np.percentile(step, 90)),
@@ -161,15 +178,17 @@ def _pink(arm, cm, targets, steps: int) -> dict | None:
     configuration = pink.Configuration(model, data, q, collision_model=g, collision_data=gd)
     Q, V, times = [q.copy()], [np.zeros(arm.n)], []
     cpu = time.thread_time()
+    cpus = []
     for k in range(steps):
         if k % EVERY == 0:
             task.set_target(pin.SE3(np.eye(3), targets[k // EVERY]))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         configuration.update(q)
         v = pink.solve_ik(
             configuration, [task], dt, solver="daqp", limits=limits, barriers=[barrier], safety_break=False
         )
         q = pin.integrate(model, q, v * dt)
+        cpus.append(time.thread_time() - c0)
         times.append(time.perf_counter() - t0)
         Q.append(q.copy())
         V.append(v)
@@ -177,6 +196,95 @@ def _pink(arm, cm, targets, steps: int) -> dict | None:
     step = np.array(times) * 1e6
     return {
         "row": "pink SelfCollisionBarrier (daqp)",
+        "cpu_median": float(np.median(cpus)) * 1e6,
+        "median": float(np.median(step)),
+        "mean": float(np.mean(step)),
+        "p90": float(np.percentile(step, 90)),
+        "cpu": cpu,
+        "steps": steps,
+        **_outcome(arm, cm, np.array(Q), np.array(V), targets, steps),
+        "active": None,
+        "evaluations": None,
+        "exact": None,
+        "status": "",
+    }
+
+
+def _mujoco_model(cm):
+    """The MBM Panda URDF in MuJoCo (collision meshes, convex as MuJoCo collides them) with the scene.
+
+    Returns (model, geom pairs of the exact pairs: (arm body's geoms, object's or body's geoms)).
+    """
+    import mujoco
+
+    urdf = (DATA / "panda.urdf").read_text()
+    urdf = urdf.replace("package://meshes", str(DATA / "meshes"))
+    options = '<mujoco><compiler discardvisual="true" fusestatic="false" strippath="false"/></mujoco>'
+    head = urdf.index(">", urdf.index("<robot")) + 1
+    spec = mujoco.MjSpec.from_string(urdf[:head] + options + urdf[head:])
+    objects = []
+    for k, obj in enumerate(cm.scene.objects):
+        names = []
+        for j, shape in enumerate(obj.shapes):
+            quat = np.zeros(4)
+            mujoco.mju_mat2Quat(quat, np.ascontiguousarray(shape.pose[:3, :3]).ravel())
+            if shape.kind == "box":
+                kind, size = mujoco.mjtGeom.mjGEOM_BOX, 0.5 * np.asarray(shape.dims)
+            elif shape.kind == "cylinder":
+                kind, size = mujoco.mjtGeom.mjGEOM_CYLINDER, [shape.dims[0], 0.5 * shape.dims[1], 0.0]
+            else:
+                raise ValueError(f"no MuJoCo geom for a {shape.kind} here")
+            name = f"object{k}_{j}"
+            spec.worldbody.add_geom(name=name, type=kind, size=size, pos=shape.pose[:3, 3], quat=quat)
+            names.append(name)
+        objects.append(names)
+    model = spec.compile()
+    body, geom = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_GEOM
+    body_geoms: dict[str, list[int]] = {}
+    for g in range(model.ngeom):
+        body_geoms.setdefault(mujoco.mj_id2name(model, body, model.geom_bodyid[g]), []).append(g)
+    objects = [[mujoco.mj_name2id(model, geom, name) for name in names] for names in objects]
+    pairs = []
+    for pair in cm.pairs:
+        side_b = objects[pair.b] if pair.kind == "world" else body_geoms[pair.names[1]]
+        pairs.append((body_geoms[pair.names[0]], side_b))
+    return model, pairs
+
+
+def _mink(arm, cm, targets, steps: int) -> dict | None:
+    """Run mink's FrameTask + ConfigurationLimit + CollisionAvoidanceLimit over the exact pairs."""
+    try:
+        import mink
+    except ImportError:
+        return None
+    model, pairs = _mujoco_model(cm)
+    limits = [
+        mink.ConfigurationLimit(model),
+        mink.VelocityLimit(model, dict(zip(arm.joint_names, arm.v_max, strict=True))),
+        mink.CollisionAvoidanceLimit(
+            model, pairs, minimum_distance_from_collisions=0.01, collision_detection_distance=0.08
+        ),
+    ]
+    task = mink.FrameTask("panda_hand", "body", position_cost=1.0, orientation_cost=0.0, gain=0.03)
+    configuration = mink.Configuration(model, READY.copy())
+    dt = 0.01
+    Q, V, times = [READY.copy()], [np.zeros(arm.n)], []
+    cpu, cpus = time.thread_time(), []
+    for k in range(steps):
+        if k % EVERY == 0:
+            task.set_target(mink.SE3.from_translation(targets[k // EVERY]))
+        t0, c0 = time.perf_counter(), time.thread_time()
+        v = mink.solve_ik(configuration, [task], dt, solver="daqp", limits=limits)
+        configuration.integrate_inplace(v, dt)
+        cpus.append(time.thread_time() - c0)
+        times.append(time.perf_counter() - t0)
+        Q.append(configuration.q.copy())
+        V.append(v)
+    cpu = (time.thread_time() - cpu) / steps * 1e6
+    step = np.array(times) * 1e6
+    return {
+        "row": "mink CollisionAvoidanceLimit (daqp)",
+        "cpu_median": float(np.median(cpus)) * 1e6,
         "median": float(np.median(step)),
         "mean": float(np.mean(step)),
         "p90": float(np.percentile(step, 90)),
@@ -210,7 +318,7 @@ def _breakdown(arm, cm, targets, steps: int) -> dict:
     RowsQP.solve = timed("RowsQP.solve", RowsQP.solve)  # type: ignore[method-assign]
     Damper.admit = timed("Damper.admit", Damper.admit)  # type: ignore[method-assign]
     try:
-        _run(arm, cm, targets, steps, True)
+        _run(arm, cm, targets, steps, True, cpu_clock=False)
     finally:
         Damper.rows, RowsQP.solve, Damper.admit = originals.values()  # type: ignore[method-assign]
     return {
@@ -241,26 +349,34 @@ def main() -> None:
         print("pin-pink is not installed: no pink row\n")
     else:
         rows.append(peer)
+    peer = _mink(arm, cm, targets, args.steps)
+    if peer is None:
+        print("mink is not installed: no mink row\n")
+    else:
+        rows.append(peer)
     print(
         f"Panda, bookshelf_small scene 1 ({len(cm.proxy_pairs)} proxy pairs, {len(cm.pairs)} exact "
         f"pairs), hybrid-jla, {args.steps} steps, a target every {EVERY}; {platform.machine()}, "
         f"Python {platform.python_version()}\n"
     )
     print(
-        "| controller | step median [µs] | step mean [µs] | step p90 [µs] | CPU / step [µs] | steps "
+        "| controller | step CPU median [µs] | step median [µs] | step mean [µs] | step p90 [µs] "
+        "| CPU / step [µs] | steps "
         "| steps in contact (exact, 10 points per segment) | limit violations | min exact clearance [m] "
         "| targets reached | steps with a row | pair evaluations / step | exact distances | status |"
     )
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|")
     for r in rows:
         evals = "" if r["evaluations"] is None else f"{r['evaluations']:.0f}"
         print(
-            f"| {r['row']} | {r['median']:.1f} | {r['mean']:.1f} | {r['p90']:.1f} | {r['cpu']:.1f} "
+            f"| {r['row']} | {r['cpu_median']:.1f} | {r['median']:.1f} | {r['mean']:.1f} | {r['p90']:.1f} "
+            f"| {r['cpu']:.1f} "
             f"| {r['steps']} | {r['contact']} | {r['limits']} | {r['clearance']:.4f} | {r['reached']} "
             f"| {r['active'] or ''} | {evals} | {r['exact'] if r['exact'] is not None else ''} "
             f"| {r['status']} |"
         )
-    print(f"\nmedian ratio rows / no rows: {rows[0]['median'] / rows[1]['median']:.2f}\n")
+    ratio, cpu_ratio = rows[0]["median"] / rows[1]["median"], rows[0]["cpu_median"] / rows[1]["cpu_median"]
+    print(f"\nmedian ratio rows / no rows: {ratio:.2f} (CPU medians: {cpu_ratio:.2f})\n")
     print("| part of a step with rows | median [µs] | mean [µs] | CPU median [µs] | calls |")
     print("|---|---:|---:|---:|---:|")
     for name, (median, mean, cpu, calls) in _breakdown(arm, cm, targets, args.steps).items():
