@@ -34,6 +34,7 @@ FOLDER = {  # each kernel beside its module
     "srs_search": os.path.join(IK, "srs"),
     "numeric_lm": IK,
     "distance": os.path.join(_installed_package(), "collision"),
+    "damper_kernel": os.path.join(_installed_package(), "control"),
 }
 
 

@@ -52,6 +52,10 @@ refused: the controller halves it (at most :data:`HALVINGS` times) and then stop
 for the straight segment between the samples, the motion a position-controlled arm is
 commanded; the rollout's spline (:meth:`planner.Trajectory.at`) is certified separately
 (:meth:`~planner.collision.model.CollisionModel.certify`).
+
+The per-step loops (the scan of the travel bounds, the segment bounds, the rows) run in the
+compiled kernel of :mod:`planner.control.row_loops`, which computes the same values as its NumPy
+code (the fallback without a C compiler).
 """
 
 from __future__ import annotations

@@ -19,7 +19,9 @@ Together these are the KKT conditions of the convex QP, so a verified x is its m
 the tolerances). The solvers: DAQP (a dense dual active-set method, the default) and quadprog
 (Goldfarb–Idnani), called natively; a failed or unverified answer is replaced by the other
 one. If neither gives a verified answer, :meth:`RowsQP.solve` raises
-:class:`~planner.errors.SolverError` with both statuses (the controller then stops).
+:class:`~planner.errors.SolverError` with both statuses (the controller then stops). The unit
+scaling and the check run in the compiled kernel of :mod:`planner.control.row_loops` when it is
+available (the same tests as the NumPy :func:`kkt_rows`, the reference and the fallback).
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ import numpy as np
 
 from planner._native import compile_enabled, load_library
 
-__all__ = ["RowLoops", "library", "address"]
+__all__ = ["RowLoops", "Addresses", "library", "address"]
 
 SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "damper_kernel.c")
 _FLAGS = "-O2 -fno-math-errno -fPIC -shared"
