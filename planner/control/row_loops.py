@@ -186,7 +186,7 @@ class RowLoops:
         J = np.asfortranarray(J)  # the kernel's layout (a copy only for another one)
         self.current, self.current_d, self.current_J = idx, d, J
         if self.lib is not None and d.size:
-            self._current = (address(idx), address(d), address(J))
+            self._current = (address(idx), address(d), address(J.T))  # J.T: C-contiguous
 
     # -- the step's proof ----------------------------------------------------------------------
     def scan(self, theta: np.ndarray, step: np.ndarray) -> int:
@@ -284,7 +284,7 @@ class RowLoops:
         J1 = np.asfortranarray(J1)
         self.current, self.current_d, self.current_J = self.spare[:m], d1, J1
         if m:
-            self._current = (p["spare"], self._d1, address(J1))
+            self._current = (p["spare"], self._d1, address(J1.T))  # J1.T: the same data, C-contiguous
 
     # -- the rows ------------------------------------------------------------------------------
     def rows(self, velocity: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
