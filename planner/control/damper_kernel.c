@@ -10,28 +10,33 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* The proxy pairs grouped by key: the pairs of key k are order[start[k]] … order[start[k+1] − 1],
-   and mindue[k] ≤ due_p for each of them (the least; +inf for none). A pair is a candidate when
-   its accumulated bound a_p = acc1[key_p] ≥ due_p, so a key with acc1[k] < mindue[k] has none. */
+/* The proxy pairs grouped by key: the pairs of key k are order[start[k]] … order[start[k+1] − 1]
+   (pos[p]: the place of pair p in order), dueg their thresholds in that order (due[order[j]],
+   so that a group's are contiguous), and mindue[k] ≤ due_p for each of them (the least; +inf for
+   none). A pair is a candidate when its accumulated bound a_p = acc1[key_p] ≥ due_p, so a key with
+   acc1[k] < mindue[k] has none. */
 typedef struct {
-    const int *start;   /* SN + 1 */
-    const int *order;   /* P */
-    double *mindue;     /* SN */
+    const int *start;         /* SN + 1 */
+    const int *order;         /* P */
+    const int *pos;           /* P */
+    double *dueg;             /* P */
+    double *mindue;           /* SN */
     unsigned long long *bits; /* (P + 63) / 64: the candidates' flags, scratch */
     unsigned char *dirty;     /* SN: scratch, zero between calls */
     int *keys;                /* SN: scratch */
 } Groups;
 
-/* mindue[k] = min over the pairs of key k of due (all keys when keys is NULL, else the nk keys). */
-void dk_mindue(int SN, const double *due, const Groups *g, int nk, const int *keys) {
+/* mindue[k] = min over the pairs of key k of their thresholds: for the nk keys given, or, when
+   keys is NULL, for all of them after dueg is gathered again from due (P pairs). */
+void dk_mindue(int SN, int P, const double *due, const Groups *g, int nk, const int *keys) {
+    if (!keys)
+        for (int j = 0; j < P; ++j) g->dueg[j] = due[g->order[j]];
     const int count = keys ? nk : SN;
     for (int i = 0; i < count; ++i) {
         const int k = keys ? keys[i] : i;
         double least = INFINITY;
-        for (int j = g->start[k]; j < g->start[k + 1]; ++j) {
-            const double v = due[g->order[j]];
-            if (v < least) least = v;
-        }
+        for (int j = g->start[k]; j < g->start[k + 1]; ++j)
+            if (g->dueg[j] < least) least = g->dueg[j];
         g->mindue[k] = least;
     }
 }
@@ -61,8 +66,10 @@ int dk_scan(int S, int n, const double *R, const double *theta, const double *st
         const double a = acc1[k];
         if (!(a >= g->mindue[k])) continue;
         for (int j = g->start[k]; j < g->start[k + 1]; ++j) {
-            const int p = g->order[j];
-            if (a >= due[p]) g->bits[p >> 6] |= 1ULL << (p & 63);
+            if (a >= g->dueg[j]) {
+                const int p = g->order[j];
+                g->bits[p >> 6] |= 1ULL << (p & 63);
+            }
         }
     }
     int count = 0;
@@ -89,13 +96,14 @@ void dk_commit(int m, const int *cand, const double *d1, const double *a1, doubl
         double v = a1[i] + d1[i];
         v -= d_i;
         due[cand[i]] = v;
+        g->dueg[g->pos[cand[i]]] = v;
         const int k = key[cand[i]];
         if (!g->dirty[k]) {
             g->dirty[k] = 1;
             g->keys[nk++] = k;
         }
     }
-    dk_mindue(SN, due, g, nk, g->keys);
+    dk_mindue(SN, 0, due, g, nk, g->keys);
     for (int i = 0; i < nk; ++i) g->dirty[g->keys[i]] = 0;
     memcpy(acc, acc1, (size_t)SN * sizeof(double));
 }

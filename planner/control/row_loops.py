@@ -46,7 +46,7 @@ def library():
         lib = load_library(SOURCE, "damper_kernel", flags=_FLAGS, what=what)
         if lib is not None:
             ptr, i32, dbl = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
-            lib.dk_mindue.argtypes = [i32, ptr, ptr, i32, ptr]
+            lib.dk_mindue.argtypes = [i32, i32, ptr, ptr, i32, ptr]
             lib.dk_mindue.restype = None
             lib.dk_scan.argtypes = [i32, i32, ptr, ptr, ptr, ptr, ptr, ptr, ptr, i32] + [ptr] * 6
             lib.dk_scan.restype = i32
@@ -79,7 +79,8 @@ def address(a: np.ndarray) -> int:
 class _Groups(ctypes.Structure):
     """The C ``Groups`` of damper_kernel.c (field for field): the proxy pairs grouped by key."""
 
-    _fields_ = [(name, ctypes.c_void_p) for name in ("start", "order", "mindue", "bits", "dirty", "keys")]
+    _names = ("start", "order", "pos", "dueg", "mindue", "bits", "dirty", "keys")
+    _fields_ = [(name, ctypes.c_void_p) for name in _names]
 
 
 class Addresses:
@@ -164,9 +165,13 @@ class RowLoops:
         """Group the pairs by key for the kernel (its scan skips the keys none of whose pairs is due)."""
         order = np.argsort(self.key, kind="stable")
         start = np.searchsorted(self.key[order], np.arange(SN + 1))
+        pos = np.empty(order.size, dtype=np.int32)
+        pos[order] = np.arange(order.size)
         self.group_arrays = (
             start.astype(np.int32),
             order.astype(np.int32),
+            pos,
+            np.zeros(order.size),  # the thresholds in group order
             np.full(SN, np.inf),  # mindue
             np.zeros((self.key.size + 63) // 64, dtype=np.uint64),  # flags
             np.zeros(SN, dtype=np.uint8),  # dirty
@@ -179,7 +184,7 @@ class RowLoops:
     def refresh(self) -> None:
         """Recompute the groups' least thresholds after ``due`` was written outside the kernel."""
         if self.lib is not None:
-            self.lib.dk_mindue(self.acc.size, address(self.due), self._group, 0, None)
+            self.lib.dk_mindue(self.acc.size, self.due.size, address(self.due), self._group, 0, None)
 
     def set_current(self, idx: np.ndarray, d: np.ndarray, J: np.ndarray) -> None:
         """Make the pairs ``idx`` (int32 (m,)), evaluated at θ_t (d (m,), J (m, n)), the current set."""
