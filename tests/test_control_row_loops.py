@@ -24,7 +24,7 @@ LIB = library()
 needs_kernel = pytest.mark.skipif(LIB is None, reason="no C compiler: the NumPy loops are the only ones")
 
 
-def _loops(rng, S=6, n=4, P=60, per_pair=2):
+def _loops(rng, S=6, n=4, P=60, per_pair=2, margin=0.0):
     """Random loops: S spheres, P pairs over the S·(n + 1) keys, exact pairs in runs."""
     R = rng.uniform(0.0, 1.0, (S, n)) * (rng.random((S, n)) < 0.8)
     key = rng.integers(0, S * (n + 1), P)
@@ -32,7 +32,7 @@ def _loops(rng, S=6, n=4, P=60, per_pair=2):
     acc, due = np.zeros(S * (n + 1)), rng.uniform(0.0, 0.05, P)
     due[rng.random(P) < 0.1] = np.inf  # pairs that never move
     rule = (0.08, 0.01, 1.0 / 0.07, 0.003, 0.0, per_pair)
-    return RowLoops(R, key, exact_of, acc, due, LIB, rule=rule)
+    return RowLoops(R, key, exact_of, acc, due, LIB, rule=rule, margin=margin)
 
 
 @needs_kernel
@@ -70,12 +70,12 @@ def test_the_segment_bound_and_its_commit_match_the_rule():
     """The bound max((ℓ⁰ + d¹ − U)/2, max(ℓ⁰, d¹) − U), ℓ⁰ = due + d_i + U − a1; taken iff > margin."""
     rng = np.random.default_rng(4)
     for margin in (0.0, 0.02, 1.0):
-        loops = _loops(rng)
+        loops = _loops(rng, margin=margin)
         m = loops.scan(np.zeros(loops.n), rng.normal(scale=0.05, size=loops.n))
         cand, a1, U = loops.cand[:m].copy(), loops.a1[:m].copy(), loops.U[:m].copy()
         due0 = loops.due.copy()
         d1 = rng.uniform(-0.01, 0.1, m)
-        least, nearest, taken = loops.segment(d1, np.zeros((m, loops.n), order="F"), margin)
+        least, nearest, taken = loops.segment(d1, np.zeros((m, loops.n), order="F"))
         lo = due0[cand] + 0.08 + U - a1
         seg = np.maximum(0.5 * (lo + d1 - U), np.maximum(lo, d1) - U)
         np.testing.assert_allclose(loops.seg[:m], seg, rtol=1e-15, atol=1e-18)

@@ -245,7 +245,9 @@ class Damper:
         self.due = np.full(P, np.inf)  # a_p at which the pair's bound may reach d_i: a⁰ + d⁰ − d_i
         rule = (d_influence, d_safe, self.inv_span, self.gain, self.keep, rows_per_pair)
         # the pairs evaluated at θ_t, their d and J: loops.current, current_d, current_J
-        self.loops = RowLoops(self.R, self.key, self.exact_of, self.acc, self.due, library(), rule=rule)
+        self.loops = RowLoops(
+            self.R, self.key, self.exact_of, self.acc, self.due, library(), rule=rule, margin=self.margin
+        )
         self.stale = False
         self.exact_now: dict[int, float] = {}  # exact pair → ℓ at θ_t
         self.evaluations = self.exact_checks = 0
@@ -331,7 +333,7 @@ class Damper:
         m = loops.scan(theta, step)
         cand, q1 = loops.cand[:m], loops.q1
         d1, J1 = self._evaluate(q1, cand)
-        least, nearest, taken = loops.segment(d1, J1, self.margin)
+        least, nearest, taken = loops.segment(d1, J1)
         self.min_distance = min(self.min_distance, nearest)
         bound = min(self.d_i, least)
         if taken:  # proven on the proxy alone, and taken

@@ -291,3 +291,62 @@ int dk_kkt(int n, int R, const double *P, const double *c, const double *x, cons
     if (!(residual <= stol * scale)) return 5;
     return 0;
 }
+
+/* One rollout's loops: the constants, the buffers and the current set, so that each call passes
+   a pointer and the few arrays that change (a call's arguments cost ~0.25 µs each in ctypes). */
+typedef struct {
+    int S, n, P, SN, per_pair;
+    double d_i, d_s, inv_span, gain, keep, margin;
+    const double *R;
+    const int *key, *exact_of;
+    double *acc, *acc1, *D, *q1, *due;
+    int *cand, *spare; /* the last scan's candidates; the current set's buffer (swapped at a commit) */
+    double *a1, *U, *seg, *A, *b;
+    int *pick;
+    Near *near;
+    double *out;
+    const double *theta, *step, *velocity; /* copied in by the caller */
+    const Groups *g;
+    int count;                         /* candidates of the last scan */
+    int m_cur;                         /* the current set: m_cur pairs cur_idx evaluated at θ_t */
+    const int *cur_idx;
+    const double *cur_d, *cur_JT;      /* JT: J transposed (n, m_cur) row-major, i.e. J column-major */
+} Loops;
+
+void dk_set_current(Loops *c, int m, const int *idx, const double *d, const double *JT) {
+    c->m_cur = m;
+    c->cur_idx = idx;
+    c->cur_d = d;
+    c->cur_JT = JT;
+}
+
+int dk_scan_loops(Loops *c) {
+    c->count = dk_scan(c->S, c->n, c->R, c->theta, c->step, c->acc, c->acc1, c->D, c->q1, c->P, c->key, c->due,
+                       c->g, c->cand, c->a1, c->U);
+    return c->count;
+}
+
+static void taken(Loops *c, const double *d1, const double *J1T) {
+    int *t = c->cand;
+    c->cand = c->spare;
+    c->spare = t;
+    dk_set_current(c, c->count, c->spare, d1, J1T);
+}
+
+/* dk_segment on the last scan (d1, J1T of its candidates); a proven step becomes the current set. */
+int dk_segment_loops(Loops *c, const double *d1, const double *J1T) {
+    const int proven = dk_segment(c->count, c->cand, d1, c->a1, c->U, c->due, c->d_i, c->margin, c->seg, c->SN,
+                                  c->acc, c->acc1, c->key, c->g, c->out);
+    if (proven) taken(c, d1, J1T);
+    return proven;
+}
+
+void dk_commit_loops(Loops *c, const double *d1, const double *J1T) {
+    dk_commit(c->count, c->cand, d1, c->a1, c->d_i, c->due, c->SN, c->acc, c->acc1, c->key, c->g);
+    taken(c, d1, J1T);
+}
+
+int dk_rows_loops(Loops *c, const double *lb, const double *ub) {
+    return dk_rows(c->m_cur, c->n, c->cur_d, c->cur_JT, c->cur_idx, c->exact_of, c->velocity, lb, ub, c->d_i,
+                   c->d_s, c->inv_span, c->gain, c->keep, c->per_pair, c->A, c->b, c->pick, c->near);
+}

@@ -48,15 +48,16 @@ def library():
             ptr, i32, dbl = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
             lib.dk_mindue.argtypes = [i32, i32, ptr, ptr, i32, ptr]
             lib.dk_mindue.restype = None
-            lib.dk_scan.argtypes = [i32, i32, ptr, ptr, ptr, ptr, ptr, ptr, ptr, i32] + [ptr] * 6
-            lib.dk_scan.restype = i32
-            lib.dk_segment.argtypes = [i32, ptr, ptr, ptr, ptr, ptr, dbl, dbl, ptr, i32] + [ptr] * 5
-            lib.dk_segment.restype = i32
-            lib.dk_commit.argtypes = [i32, ptr, ptr, ptr, dbl, ptr, i32, ptr, ptr, ptr, ptr]
-            lib.dk_commit.restype = None
-            lib.dk_rows.argtypes = [i32, i32, ptr, ptr, ptr, ptr, ptr, ptr, ptr, dbl, dbl, dbl, dbl, dbl, i32]
-            lib.dk_rows.argtypes += [ptr, ptr, ptr, ptr]
-            lib.dk_rows.restype = i32
+            lib.dk_set_current.argtypes = [ptr, i32, ptr, ptr, ptr]
+            lib.dk_set_current.restype = None
+            lib.dk_scan_loops.argtypes = [ptr]
+            lib.dk_scan_loops.restype = i32
+            lib.dk_segment_loops.argtypes = [ptr, ptr, ptr]
+            lib.dk_segment_loops.restype = i32
+            lib.dk_commit_loops.argtypes = [ptr, ptr, ptr]
+            lib.dk_commit_loops.restype = None
+            lib.dk_rows_loops.argtypes = [ptr, ptr, ptr]
+            lib.dk_rows_loops.restype = i32
             lib.dk_unit.argtypes = [i32, i32, ptr, ptr, ptr, ptr]
             lib.dk_unit.restype = i32
             lib.dk_kkt.argtypes = [i32, i32, ptr, ptr, ptr, ptr, ptr, ptr, ptr, ptr, dbl, dbl, dbl, ptr]
@@ -81,6 +82,25 @@ class _Groups(ctypes.Structure):
 
     _names = ("start", "order", "pos", "dueg", "mindue", "bits", "dirty", "keys")
     _fields_ = [(name, ctypes.c_void_p) for name in _names]
+
+
+def _loops_fields() -> list:
+    """Return the fields of the C ``Loops``, in order."""
+    i, d, p = ctypes.c_int, ctypes.c_double, ctypes.c_void_p
+    pointers = ["R", "key", "exact_of", "acc", "acc1", "D", "q1", "due", "cand", "spare", "a1", "U", "seg"]
+    pointers += ["A", "b", "pick", "near", "out", "theta", "step", "velocity", "g"]
+    return (
+        [(name, i) for name in ("S", "n", "P", "SN", "per_pair")]
+        + [(name, d) for name in ("d_i", "d_s", "inv_span", "gain", "keep", "margin")]
+        + [(name, p) for name in pointers]
+        + [("count", i), ("m_cur", i), ("cur_idx", p), ("cur_d", p), ("cur_JT", p)]
+    )
+
+
+class _Loops(ctypes.Structure):
+    """The C ``Loops`` of damper_kernel.c (field for field): one rollout's constants and buffers."""
+
+    _fields_ = _loops_fields()
 
 
 class Addresses:
@@ -132,10 +152,10 @@ class RowLoops:
         The pairs evaluated at θ_t (int32 (m,)), their distances (m,) and Jacobians (m, n).
     """
 
-    def __init__(self, R, key, exact_of, acc, due, lib, *, rule):
+    def __init__(self, R, key, exact_of, acc, due, lib, *, rule, margin):
         self.lib = lib
         self.S, self.n = R.shape
-        self.rule = rule
+        self.rule, self.margin = rule, margin
         self.R = np.ascontiguousarray(R, dtype=float)
         self.key = np.ascontiguousarray(key, dtype=np.int32)
         self.exact_of = np.ascontiguousarray(exact_of, dtype=np.int32)
@@ -152,14 +172,16 @@ class RowLoops:
         self.pinned = Addresses(2)  # lb, ub: the projection's buffers
         self.count = 0
         self.current, self.current_d, self.current_J = self.cand[:0], np.zeros(0), np.zeros((0, self.n))
-        self._d1 = 0  # the address of the last segment's d¹
-        self._current = (0, 0, 0)  # the addresses of the current set, d and J
         if lib is not None:
             self._groups(SN)
-            names = ("R", "key", "exact_of", "acc", "due", "acc1", "D", "q1", "cand", "spare", "a1", "U")
-            names += ("seg", "A", "b", "pick", "near", "out")
-            self._p = {name: address(getattr(self, name)) for name in names}
-            self._vec = [address(row) for row in self.vec]
+            d_i, d_s, inv_span, gain, keep, per_pair = rule
+            ctx = _Loops(self.S, self.n, P, SN, per_pair, d_i, d_s, inv_span, gain, keep, margin)
+            buffers = ("R", "key", "exact_of", "acc", "acc1", "D", "q1", "due", "cand", "spare", "a1", "U")
+            for name in (*buffers, "seg", "A", "b", "pick", "near", "out"):
+                setattr(ctx, name, address(getattr(self, name)))
+            ctx.theta, ctx.step, ctx.velocity = (address(row) for row in self.vec)
+            ctx.g = self._group
+            self.ctx, self._ctx = ctx, ctypes.addressof(ctx)
 
     def _groups(self, SN: int) -> None:
         """Group the pairs by key for the kernel (its scan skips the keys none of whose pairs is due)."""
@@ -189,9 +211,11 @@ class RowLoops:
     def set_current(self, idx: np.ndarray, d: np.ndarray, J: np.ndarray) -> None:
         """Make the pairs ``idx`` (int32 (m,)), evaluated at θ_t (d (m,), J (m, n)), the current set."""
         J = np.asfortranarray(J)  # the kernel's layout (a copy only for another one)
-        self.current, self.current_d, self.current_J = idx, d, J
-        if self.lib is not None and d.size:
-            self._current = (address(idx), address(d), address(J.T))  # J.T: C-contiguous
+        self.current, self.current_d, self.current_J = idx, d, J  # referenced while the kernel reads them
+        if self.lib is not None:
+            m = d.size
+            addresses = (address(idx), address(d), address(J.T)) if m else (0, 0, 0)  # J.T: C-contiguous
+            self.lib.dk_set_current(self._ctx, m, *addresses)
 
     # -- the step's proof ----------------------------------------------------------------------
     def scan(self, theta: np.ndarray, step: np.ndarray) -> int:
@@ -211,20 +235,16 @@ class RowLoops:
             m = cand.size
             self.cand[:m], self.a1[:m], self.U[:m] = cand, a[cand], self.D[self.key[cand]]
         else:
-            p, v = self._p, self._vec
             self.vec[0], self.vec[1] = theta, step
-            m = self.lib.dk_scan(
-                self.S, self.n, p["R"], v[0], v[1], p["acc"], p["acc1"], p["D"], p["q1"],
-                self.key.size, p["key"], p["due"], self._group, p["cand"], p["a1"], p["U"],
-            )  # fmt: skip
+            m = self.lib.dk_scan_loops(self._ctx)
         self.count = m
         return m
 
-    def segment(self, d1: np.ndarray, J1: np.ndarray, margin: float) -> tuple[float, float, bool]:
+    def segment(self, d1: np.ndarray, J1: np.ndarray) -> tuple[float, float, bool]:
         """Bound each candidate over the segment (into ``seg``; d1, J1 its distances and Jacobians after it).
 
-        Returns (the least bound, the least d1, taken): when the least bound is above ``margin``
-        the step is proven on the proxy alone and taken at once (:meth:`commit`).
+        Returns (the least bound, the least d1, taken): when the least bound is above the
+        margin the step is proven on the proxy alone and taken at once (:meth:`commit`).
         """
         m, d_i = self.count, self.rule[0]
         if self.lib is None:
@@ -235,38 +255,32 @@ class RowLoops:
             seg = np.maximum(0.5 * (lo + d1 - U), np.maximum(lo, d1) - U)
             self.seg[:m] = seg
             least, nearest = (float(_min(seg)), float(_min(d1))) if m else (math.inf, math.inf)
-            taken = least > margin
+            taken = least > self.margin
             if taken:
                 self._thresholds(d1)
-        else:
-            p, out = self._p, self.out
-            self._d1 = address(d1) if m else 0
-            taken = bool(
-                self.lib.dk_segment(
-                    m, p["cand"], self._d1, p["a1"], p["U"], p["due"], d_i, margin, p["seg"],
-                    self.acc.size, p["acc"], p["acc1"], p["key"], self._group, p["out"],
-                )
-            )  # fmt: skip
-            least, nearest = float(out[0]), float(out[1])
+                self.set_current(self.cand[:m].copy(), d1, J1)
+            return least, nearest, taken
+        J1 = np.asfortranarray(J1)
+        d_at, J_at = (address(d1), address(J1.T)) if m else (0, 0)  # J1.T: the same data, C-contiguous
+        taken = bool(self.lib.dk_segment_loops(self._ctx, d_at, J_at))
         if taken:
             self._taken(d1, J1)
-        return least, nearest, taken
+        out = self.out
+        return float(out[0]), float(out[1]), taken
 
     def commit(self, d1: np.ndarray, J1: np.ndarray) -> None:
         """Take the scanned step: due = a1 + d1 − d_i (d1: the candidates' distances after it), acc ← acc + D.
 
         The candidates, their d1 and J1 (m, n) become the current set.
         """
-        m, d_i = self.count, self.rule[0]
+        m = self.count
         if self.lib is None:
             self._thresholds(d1)
-        else:
-            p = self._p
-            self._d1 = address(d1) if m else 0
-            self.lib.dk_commit(
-                m, p["cand"], self._d1, p["a1"], d_i, p["due"], self.acc.size, p["acc"], p["acc1"], p["key"],
-                self._group,
-            )  # fmt: skip
+            self.set_current(self.cand[:m].copy(), d1, J1)
+            return
+        J1 = np.asfortranarray(J1)
+        d_at, J_at = (address(d1), address(J1.T)) if m else (0, 0)
+        self.lib.dk_commit_loops(self._ctx, d_at, J_at)
         self._taken(d1, J1)
 
     def _thresholds(self, d1: np.ndarray) -> None:
@@ -278,18 +292,9 @@ class RowLoops:
         self.acc[:] = self.acc1
 
     def _taken(self, d1: np.ndarray, J1: np.ndarray) -> None:
-        """Make the committed candidates, their d1 and J1, the current set."""
-        m = self.count
-        if self.lib is None:
-            self.set_current(self.cand[:m].copy(), d1, J1)
-            return
-        p = self._p
-        self.cand, self.spare = self.spare, self.cand  # the candidates become the current set
-        p["cand"], p["spare"] = p["spare"], p["cand"]
-        J1 = np.asfortranarray(J1)
-        self.current, self.current_d, self.current_J = self.spare[:m], d1, J1
-        if m:
-            self._current = (p["spare"], self._d1, address(J1.T))  # J1.T: the same data, C-contiguous
+        """Mirror the kernel's commit: the candidates' buffer becomes the current set's (swapped)."""
+        self.cand, self.spare = self.spare, self.cand
+        self.current, self.current_d, self.current_J = self.spare[: self.count], d1, J1
 
     # -- the rows ------------------------------------------------------------------------------
     def rows(self, velocity: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -298,18 +303,12 @@ class RowLoops:
         As :meth:`~planner.control.damper.Damper.rows` documents. The arrays are views of buffers
         that the next call overwrites.
         """
-        d_i, d_s, inv_span, gain, keep, per_pair = self.rule
         m = self.current_d.size
         if self.lib is None or m == 0:
             exact = self.exact_of[self.current]
             return _rows(exact, self.current_d, self.current_J, velocity, lb, ub, *self.rule)
-        p, v = self._p, self._vec
         self.vec[2] = velocity
-        idx, d, J = self._current
-        rows = self.lib.dk_rows(
-            m, self.n, d, J, idx, p["exact_of"], v[2], self.pinned(0, lb), self.pinned(1, ub),
-            d_i, d_s, inv_span, gain, keep, per_pair, p["A"], p["b"], p["pick"], p["near"],
-        )  # fmt: skip
+        rows = self.lib.dk_rows_loops(self._ctx, self.pinned(0, lb), self.pinned(1, ub))
         return self.A[:rows], self.b[:rows]
 
 
