@@ -130,7 +130,8 @@ def test_the_compiled_kkt_check_is_the_numpy_one(seed, broken):
     b = -rng.uniform(0.0, 0.5, R)
     qp = qp_rows.RowsQP("daqp", n)
     x = qp.solve(P, c, lb, ub, A, b)
-    UA, Ub = qp_rows._unit(A, b)
+    UA, Ub = qp._A[:R].copy(), qp._lower[n : n + R].copy()  # the kernel's unit rows, kept for its check
+    np.testing.assert_allclose(np.column_stack([UA, Ub]), np.column_stack(qp_rows._unit(A, b)), rtol=1e-14)
     lam = np.asarray(qp_rows._daqp(P, c, lb, ub, UA, Ub, *_bounds(lb, ub, Ub))[1], dtype=float)
     x, lam = x.copy(), lam.copy()
     if broken == 1:
@@ -145,9 +146,8 @@ def test_the_compiled_kkt_check_is_the_numpy_one(seed, broken):
         c = c + 1e-3
     elif broken == 6:
         x[1] = np.nan
-    qp._grow(R)
-    qp._A[:R], qp._b[:R] = UA, Ub  # the compiled check reads the unit rows from the QP's buffers
-    code, values = qp._check(P, c, x, lb, ub, qp._A[:R], qp._b[:R], lam)
+    qp._bind(P, c, lb, ub)  # the compiled check reads the QP's data from the kernel's struct
+    code, values = qp._check(P, c, x, lb, ub, UA, Ub, lam)
     ref_code, ref_values = qp_rows._kkt(P, c, x, lb, ub, UA, Ub, lam)
     assert code == ref_code and (broken == 0) == (code == 0)
     np.testing.assert_allclose(

@@ -350,3 +350,29 @@ int dk_rows_loops(Loops *c, const double *lb, const double *ub) {
     return dk_rows(c->m_cur, c->n, c->cur_d, c->cur_JT, c->cur_idx, c->exact_of, c->velocity, lb, ub, c->d_i,
                    c->d_s, c->inv_span, c->gain, c->keep, c->per_pair, c->A, c->b, c->pick, c->near);
 }
+
+/* One QP's data for dk_qp_unit and dk_qp_check: P (n, n), c, lb, ub (n,) as the caller set them,
+   the unit rows A (≤ capacity, n) and DAQP's bounds upper, lower (n + capacity): the box, then
+   +1e30 and the rows' right-hand sides. */
+typedef struct {
+    int n;
+    double btol, rtol, stol;
+    const double *P, *c, *lb, *ub;
+    double *A, *upper, *lower, *out;
+} QP;
+
+/* dk_unit of the R rows (A, b) into q->A and q->lower + n, and the box into upper, lower. */
+int dk_qp_unit(QP *q, int R, const double *A, const double *b) {
+    const int n = q->n;
+    for (int j = 0; j < n; ++j) {
+        q->lower[j] = q->lb[j];
+        q->upper[j] = q->ub[j];
+    }
+    return dk_unit(R, n, A, b, q->A, q->lower + n);
+}
+
+/* dk_kkt of (x, λ) for the QP with the R unit rows of the last dk_qp_unit. */
+int dk_qp_check(QP *q, int R, const double *x, const double *lam) {
+    return dk_kkt(q->n, R, q->P, q->c, x, q->lb, q->ub, q->A, q->lower + q->n, lam, q->btol, q->rtol, q->stol,
+                  q->out);
+}

@@ -26,6 +26,7 @@ available (the same tests as the NumPy :func:`kkt_rows`, the reference and the f
 
 from __future__ import annotations
 
+import ctypes
 import math
 
 import daqp
@@ -34,7 +35,7 @@ import numpy as np
 from planner._qp_solvers import settings
 from planner._silence import silenced
 from planner.control.qp import BOUND_TOL
-from planner.control.row_loops import Addresses, address, library
+from planner.control.row_loops import address, library
 from planner.errors import InvalidInput, SolverError
 
 __all__ = ["RowsQP", "kkt_rows", "ROW_SOLVERS", "ROW_TOL", "STATIONARITY_TOL"]
@@ -167,20 +168,32 @@ class RowsQP:
         self.fallbacks = 0
         self.lib = library()
         self._kkt_out = np.zeros(4)
-        self._pinned = Addresses(4)  # P, c, lb, ub: the projection's buffers
+        self._qp = _QP(n, BOUND_TOL, ROW_TOL, STATIONARITY_TOL)
+        self._qp.out = address(self._kkt_out)
+        self._ctx = ctypes.addressof(self._qp)
+        self._bound: list = [None] * 4  # P, c, lb, ub as last given to the kernel (kept referenced)
         self._capacity = -1
         self._grow(16)
 
     def _grow(self, rows: int) -> None:
-        """Buffers for up to ``rows`` rows: the unit rows, DAQP's bounds and senses."""
+        """Buffers for up to ``rows`` rows: the unit rows, DAQP's bounds (then the rows' b) and senses."""
         if rows <= self._capacity:
             return
         n = self.n
         self._capacity = rows
-        self._A, self._b = np.zeros((rows, n)), np.zeros(rows)
+        self._A = np.zeros((rows, n))
         self._upper, self._lower = np.full(n + rows, _INF), np.zeros(n + rows)
         self._sense = np.zeros(n + rows, dtype=np.int32)
-        self._fixed = (address(self._A), address(self._b), address(self._kkt_out))
+        qp = self._qp
+        qp.A, qp.upper, qp.lower = address(self._A), address(self._upper), address(self._lower)
+
+    def _bind(self, P, c, lb, ub) -> None:
+        """Give the kernel P, c, lb, ub (contiguous float64; their addresses taken when they change)."""
+        bound, qp = self._bound, self._qp
+        for k, (name, a) in enumerate((("P", P), ("c", c), ("lb", lb), ("ub", ub))):
+            if a is not bound[k]:
+                bound[k] = a
+                setattr(qp, name, address(a))
 
     def solve(self, P, c, lb, ub, A, b) -> np.ndarray:
         """Return the verified minimizer x (n,) (clipped into the box by ≤ 1e-9 rad).
@@ -194,14 +207,19 @@ class RowsQP:
         self._grow(b.size)
         if lib is None:
             A, b = _unit(A, b)
+            R = b.size
+            upper, lower, sense = self._upper[: n + R], self._lower[: n + R], self._sense[: n + R]
+            upper[:n], lower[:n], lower[n:] = ub, lb, b
         else:
+            P, c = np.ascontiguousarray(P, dtype=float), np.ascontiguousarray(c, dtype=float)
+            lb, ub = np.ascontiguousarray(lb, dtype=float), np.ascontiguousarray(ub, dtype=float)
+            self._bind(P, c, lb, ub)
             A, b = np.ascontiguousarray(A, dtype=float), np.ascontiguousarray(b, dtype=float)
-            UA, Ub, _ = self._fixed
-            rows = lib.dk_unit(b.size, n, address(A), address(b), UA, Ub) if b.size else 0
-            A, b = self._A[:rows], self._b[:rows]
-        R = b.size
-        upper, lower, sense = self._upper[: n + R], self._lower[: n + R], self._sense[: n + R]
-        upper[:n], lower[:n], lower[n:] = ub, lb, b
+            R = lib.dk_qp_unit(self._ctx, b.size, address(A), address(b)) if b.size else 0
+            upper, lower, sense = self._upper[: n + R], self._lower[: n + R], self._sense[: n + R]
+            if not b.size:
+                upper[:n], lower[:n] = ub, lb
+            A, b = self._A[:R], lower[n:]  # the unit rows, their right-hand sides in DAQP's bounds
         statuses = []
         for k, name in enumerate(self.order):
             try:
@@ -223,16 +241,17 @@ class RowsQP:
         )
 
     def _check(self, P, c, x, lb, ub, A, b, lam) -> tuple[int, tuple]:
-        """:func:`_kkt`, in the compiled kernel when there is one."""
+        """:func:`_kkt`, in the compiled kernel when there is one (on the data of the last unit scaling)."""
         x, lam = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(lam, dtype=float)
         if self.lib is None or x.shape != c.shape or lam.shape != (c.size + b.size,):
             return _kkt(P, c, x, lb, ub, A, b, lam)
-        pin, (UA, Ub, out) = self._pinned, self._fixed  # A, b: the unit rows in self._A, self._b
-        P, c = np.ascontiguousarray(P, dtype=float), np.ascontiguousarray(c, dtype=float)
-        lb, ub = np.ascontiguousarray(lb, dtype=float), np.ascontiguousarray(ub, dtype=float)
-        code = self.lib.dk_kkt(
-            self.n, b.size, pin(0, P), pin(1, c), address(x), pin(2, lb), pin(3, ub), UA, Ub,
-            address(lam), BOUND_TOL, ROW_TOL, STATIONARITY_TOL, out,
-        )  # fmt: skip
+        code = self.lib.dk_qp_check(self._ctx, b.size, address(x), address(lam))
         o = self._kkt_out
         return int(code), (float(o[0]), float(o[1]), float(o[2]), float(o[3]))
+
+
+class _QP(ctypes.Structure):
+    """The C ``QP`` of damper_kernel.c (field for field)."""
+
+    _fields_ = [("n", ctypes.c_int)] + [(name, ctypes.c_double) for name in ("btol", "rtol", "stol")]
+    _fields_ += [(name, ctypes.c_void_p) for name in ("P", "c", "lb", "ub", "A", "upper", "lower", "out")]

@@ -45,7 +45,7 @@ def library():
         what = "the collision rows of MultiReferential"
         lib = load_library(SOURCE, "damper_kernel", flags=_FLAGS, what=what)
         if lib is not None:
-            ptr, i32, dbl = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+            ptr, i32 = ctypes.c_void_p, ctypes.c_int
             lib.dk_mindue.argtypes = [i32, i32, ptr, ptr, i32, ptr]
             lib.dk_mindue.restype = None
             lib.dk_set_current.argtypes = [ptr, i32, ptr, ptr, ptr]
@@ -58,10 +58,10 @@ def library():
             lib.dk_commit_loops.restype = None
             lib.dk_rows_loops.argtypes = [ptr, ptr, ptr]
             lib.dk_rows_loops.restype = i32
-            lib.dk_unit.argtypes = [i32, i32, ptr, ptr, ptr, ptr]
-            lib.dk_unit.restype = i32
-            lib.dk_kkt.argtypes = [i32, i32, ptr, ptr, ptr, ptr, ptr, ptr, ptr, ptr, dbl, dbl, dbl, ptr]
-            lib.dk_kkt.restype = i32
+            lib.dk_qp_unit.argtypes = [ptr, i32, ptr, ptr]
+            lib.dk_qp_unit.restype = i32
+            lib.dk_qp_check.argtypes = [ptr, i32, ptr, ptr]
+            lib.dk_qp_check.restype = i32
         _LIBRARY.append(lib)
     return _LIBRARY[0] if compile_enabled() else None
 
