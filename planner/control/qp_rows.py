@@ -190,10 +190,14 @@ class RowsQP:
     def _bind(self, P, c, lb, ub) -> None:
         """Give the kernel P, c, lb, ub (contiguous float64; their addresses taken when they change)."""
         bound, qp = self._bound, self._qp
-        for k, (name, a) in enumerate((("P", P), ("c", c), ("lb", lb), ("ub", ub))):
-            if a is not bound[k]:
-                bound[k] = a
-                setattr(qp, name, address(a))
+        if P is not bound[0]:
+            bound[0], qp.P = P, address(P)
+        if c is not bound[1]:
+            bound[1], qp.c = c, address(c)
+        if lb is not bound[2]:
+            bound[2], qp.lb = lb, address(lb)
+        if ub is not bound[3]:
+            bound[3], qp.ub = ub, address(ub)
 
     def solve(self, P, c, lb, ub, A, b) -> np.ndarray:
         """Return the verified minimizer x (n,) (clipped into the box by ≤ 1e-9 rad).
