@@ -310,7 +310,9 @@ def psi_events(p: PandaParams, R7, P7, t: np.ndarray, M: np.ndarray) -> np.ndarr
         return np.empty(0)
 
     def m_psi(x: np.ndarray, ie: int) -> np.ndarray:
-        return branches(p, R7, P7, x)[2][:, 4 * ie]
+        g = elbow_g(p, R7, P7, x, ie)[1]  # cos ψ = −g₂/g₁ (closed_form step 4)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return 1.0 - np.abs(g[:, 1] / g[:, 0])
 
     for ie in range(2):
         live = np.asarray((M[:, 4 * ie : 4 * ie + 4] >= -SKIP).any(axis=1), dtype=bool)
