@@ -34,6 +34,10 @@ C = _c_defines()
 
 PAIRS = [
     ("LIMIT_TOL", closed_form.LIMIT_TOL),
+    ("COND_GAIN", closed_form.COND_GAIN),
+    ("COND_CAP", closed_form.COND_CAP),
+    ("WRAP_SLACK", closed_form._WRAP_SLACK),
+    ("ULP", closed_form._ULP),
     ("EPS", closed_form._EPS),
     ("SECTIONS", intervals._SECTIONS),
     ("BRACKET_TOL", intervals._BRACKET_TOL),

@@ -41,6 +41,8 @@ from planner.errors import SolverError
 
 __all__ = [
     "LIMIT_TOL",
+    "clip_to_limits",
+    "conditioned_tol",
     "StretchedFamily",
     "branch_scalar",
     "scanned_margin",
@@ -53,9 +55,45 @@ __all__ = [
 ]
 
 LIMIT_TOL = 1e-10  # rad: a joint this close outside its limit counts as within (and is clipped)
+# θ3 and θ5 near the stretched elbow: the closed form computes them to ~4 ε / sin²θ4 only (θ2 =
+# γ ± acos(k/r) loses ε / θ4 where k/r → 1, and θ3 = atan2 of two numbers of size sin θ4
+# magnifies that by 1 / θ4; measured 9.5e-10 at θ4 = 1e-3), their errors opposite (θ3 + θ5,
+# the rotation about the common axis, is exact). Their limit tolerance is LIMIT_TOL +
+# min(COND_GAIN ε / sin²θ4, COND_CAP): a joint at its limit stays within tolerance at every
+# θ4, so a configuration with θ3 or θ5 at a limit is found at its own θ1
+COND_GAIN = 16.0
+COND_CAP = 1e-7  # rad: the largest such allowance (sin θ4 ≤ 6e-5); the answer is FK-verified
 _EPS = 1e-14  # slack on |cos| ≤ 1 (rounding) before a pose counts as out of reach at this θ1
 _TWO_PI = 2.0 * math.pi
+_WRAP_SLACK = LIMIT_TOL + COND_CAP  # θ3, θ5 are wrapped into [lower − this, lower − this + 2π)
 _ULP = 2.220446049250313e-16  # the spacing of doubles at 1.0
+
+
+def conditioned_tol(s4: float) -> float:
+    """Return the extra limit tolerance [rad] of θ3 and θ5 at sin θ4 = ``s4``: min(16 ε / s4², 1e-7).
+
+    Their limit tolerance is LIMIT_TOL plus this (see ``COND_GAIN``): the accuracy of the
+    closed form's θ3 and θ5 near the stretched elbow.
+    """
+    s2 = s4 * s4
+    return COND_CAP if s2 * COND_CAP <= COND_GAIN * _ULP else COND_GAIN * _ULP / s2
+
+
+def clip_to_limits(q, lower, upper) -> list[float]:
+    """Return q (7 angles) clipped into the limits, θ3 + θ5 kept where θ4 < 60°.
+
+    A θ3 (θ5) outside its range by δ is set to its limit and θ5 (θ3) moved by the opposite of
+    that change, when that keeps θ5 (θ3) in its range: near the stretched elbow the two turn
+    about nearly one axis, the closed form's error lies along θ3 − θ5, and the pose changes
+    by δ · 2 sin(θ4 / 2) ≤ δ instead of δ (plain clipping; used otherwise).
+    """
+    x = [min(max(v, lo), hi) for v, lo, hi in zip(q, lower, upper, strict=True)]
+    if q[3] < math.pi / 3:
+        for j, k in ((2, 4), (4, 2)):
+            d = x[j] - q[j]  # the change of joint j by clipping
+            if d != 0.0 and x[k] == q[k] and lower[k] <= q[k] - d <= upper[k]:
+                x[k] = q[k] - d
+    return x
 
 
 def wrist_center(T: np.ndarray, l_h: float) -> np.ndarray:
@@ -102,8 +140,9 @@ def _forearm_and_wrist(lengths, w, R, elbow, th2: float, lower, upper):
     ux, uy, uz = c1 * c2, s1 * c2, -s2
     fx, fy, fz = (vx - lu * ux) / lf, (vy - lu * uy) / lf, (wz - lu * uz) / lf
     x2x, x2y, x2z = s2 * c1, s2 * s1, c2
-    th3 = _wrap(math.atan2(fx * x2x + fy * x2y + fz * x2z, -(fx * s1 - fy * c1)), lower[2])
-    if upper is not None and th3 > upper[2] + tol:
+    th3 = _wrap35(math.atan2(fx * x2x + fy * x2y + fz * x2z, -(fx * s1 - fy * c1)), lower[2])
+    tol35 = tol + conditioned_tol(s4)
+    if upper is not None and not lower[2] - tol35 <= th3 <= upper[2] + tol35:
         return None
     rest = _wrist_angles(R, c1, s1, c2, s2, th3, c4, s4, lower, upper)
     return None if rest is None else (th3, *rest)
@@ -136,8 +175,9 @@ def _wrist_angles(R, c1, s1, c2, s2, th3: float, c4: float, s4: float, lower, up
     oz = Z4x * r01 + Z4y * r11 + Z4z * r21
     th5 = math.atan2(-oy, -ox)
     c5, s5 = math.cos(th5), math.sin(th5)
-    th5 = _wrap(th5, lower[4])
-    if upper is not None and th5 > upper[4] + tol:
+    th5 = _wrap35(th5, lower[4])
+    tol35 = tol + conditioned_tol(s4)
+    if upper is not None and not lower[4] - tol35 <= th5 <= upper[4] + tol35:
         return None
     th6 = math.atan2(-oz, -c5 * ox - s5 * oy)
     if upper is not None and (th6 < lower[5] - tol or th6 > upper[5] + tol):
@@ -171,8 +211,7 @@ def solve_scalar(lengths, lower, upper, w, R, th1: float) -> list[list[float]]:
         if rest is None:
             continue
         th3, th5, th6, th7 = rest
-        q = [th1, th2, th3, th4, th5, th6, th7]
-        out.append([min(max(v, lo), hi) for v, lo, hi in zip(q, lower, upper, strict=True)])
+        out.append(clip_to_limits([th1, th2, th3, th4, th5, th6, th7], lower, upper))
     return out
 
 
@@ -321,18 +360,28 @@ def stretched_family(lengths, lower, upper, w, R, th1: float) -> StretchedFamily
 
 
 def scanned_margin(q, lower, upper) -> float:
-    """Smallest signed circular distance (rad) of θ3, θ5, θ6, θ7 to their ranges (scalar)."""
+    """Smallest signed circular distance (rad) of θ3, θ5, θ6, θ7 to their ranges (scalar).
+
+    θ3's and θ5's include their :func:`conditioned_tol` at θ4 = q[3] (their limits widened by it).
+    """
     m = math.inf
+    extra = conditioned_tol(math.sin(q[3]))
     for j in _SCANNED:
         lo, hi = lower[j], upper[j]
         x = lo + (q[j] - lo) % _TWO_PI
-        m = min(m, min(x - lo, hi - x) if x <= hi else -min(x - hi, lo + _TWO_PI - x))
+        mj = min(x - lo, hi - x) if x <= hi else -min(x - hi, lo + _TWO_PI - x)
+        m = min(m, mj + extra if j in (2, 4) else mj)
     return m
 
 
 def _wrap(x: float, lo: float) -> float:
     """X wrapped into [lo − tol, lo − tol + 2π)."""
     return lo - LIMIT_TOL + (x - lo + LIMIT_TOL) % _TWO_PI
+
+
+def _wrap35(x: float, lo: float) -> float:
+    """X (θ3 or θ5) wrapped into [lo − s, lo − s + 2π), s = LIMIT_TOL + COND_CAP ≥ its tolerance."""
+    return lo - _WRAP_SLACK + (x - lo + _WRAP_SLACK) % _TWO_PI
 
 
 def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins: bool = False):
@@ -396,7 +445,7 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     x2x, x2y, x2z = s2 * c1b, s2 * s1b, c2
     y3, x3 = fx * x2x + fy * x2y + fz * x2z, -(fx * s1b - fy * c1b)
     th3_raw = np.arctan2(y3, x3)
-    th3 = _wrap_arr(th3_raw, lower[2])
+    th3 = _wrap_arr(th3_raw, lower[2], _WRAP_SLACK)
     c3, s3 = np.cos(th3_raw), np.sin(th3_raw)
     X3x, X3y, X3z = -s3 * x2x + c3 * s1b, -s3 * x2y - c3 * c1b, -s3 * x2z
     Z3x, Z3y, Z3z = c3 * x2x + s3 * s1b, c3 * x2y - s3 * c1b, c3 * x2z
@@ -415,7 +464,7 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     ay = -(Z3x * r[0][2] + Z3y * r[1][2] + Z3z * r[2][2])
     oz = Z4x * r[0][1] + Z4y * r[1][1] + Z4z * r[2][1]
     th5_raw = np.arctan2(-oy, -ox)
-    th5 = _wrap_arr(th5_raw, lower[4])
+    th5 = _wrap_arr(th5_raw, lower[4], _WRAP_SLACK)
     c5, s5 = np.cos(th5_raw), np.sin(th5_raw)
     th6 = np.arctan2(-oz, -c5 * ox - s5 * oy)
     th7 = np.arctan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay)
@@ -427,11 +476,21 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     q[..., 4] = th5
     q[..., 5] = th6
     q[..., 6] = th7
-    inlim = (q >= lower - tol) & (q <= upper + tol)
+    # θ3's and θ5's tolerance widened by conditioned_tol (near the stretched elbow)
+    s4s4 = s4 * s4
+    extra = np.where(
+        s4s4 * COND_CAP <= COND_GAIN * _ULP, COND_CAP, COND_GAIN * _ULP / np.maximum(s4s4, 1e-300)
+    )
+    widen = np.zeros(shape + (1, 7))
+    widen[..., 0, 2] = widen[..., 0, 4] = extra
+    inlim = (q >= lower - tol - widen) & (q <= upper + tol + widen)
     exists = np.repeat(np.reshape(exists1, shape + (1,)), 2, axis=-1)
-    margin = _circular_margin(q[..., _SCANNED], lower[_SCANNED], upper[_SCANNED]) if margins else None
+    margin = None
+    if margins:
+        margin = _circular_margin(q[..., _SCANNED], lower[_SCANNED], upper[_SCANNED])
+        margin[..., :2] += extra[..., None, None]
     if clip:
-        np.clip(q, lower, upper, out=q)
+        _clip_arrays(q, lower, upper)
     np.copyto(q, np.nan, where=~exists[..., None])
     if margins:
         return q, exists, inlim, margin
@@ -453,5 +512,18 @@ def _circular_margin(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarra
     return 0.5 * (hi - lo) - np.abs(d)
 
 
-def _wrap_arr(x: np.ndarray, lo: float) -> np.ndarray:
-    return lo - LIMIT_TOL + np.mod(x - lo + LIMIT_TOL, _TWO_PI)
+def _wrap_arr(x: np.ndarray, lo: float, slack: float = LIMIT_TOL) -> np.ndarray:
+    return lo - slack + np.mod(x - lo + slack, _TWO_PI)
+
+
+def _clip_arrays(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+    """:func:`clip_to_limits` in place on q (..., 7) (NaN rows stay NaN)."""
+    raw = q.copy()
+    np.clip(q, lower, upper, out=q)
+    bent = raw[..., 3] < math.pi / 3
+    for j, k in ((2, 4), (4, 2)):
+        d = q[..., j] - raw[..., j]
+        moved = raw[..., k] - d
+        with np.errstate(invalid="ignore"):
+            keep = bent & (d != 0.0) & (q[..., k] == raw[..., k]) & (moved >= lower[k]) & (moved <= upper[k])
+        q[..., k] = np.where(keep, moved, q[..., k])

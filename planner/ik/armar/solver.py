@@ -34,6 +34,8 @@ from planner.ik.armar.closed_form import (
     LIMIT_TOL,
     StretchedFamily,
     branch_scalar,
+    clip_to_limits,
+    conditioned_tol,
     solve_arrays,
     solve_scalar,
     stretch_gap,
@@ -532,12 +534,8 @@ class ArmarIK:
         Within the joint limits to LIMIT_TOL; returned as (q clipped into the limits, s, θ1);
         SolverError when there is none.
         """
-        tol, lo_l, hi_l = LIMIT_TOL, self._lower_list, self._upper_list
-        feasible = [
-            r
-            for r in results
-            if all(lo - tol <= x <= hi + tol for x, lo, hi in zip(r[3], lo_l, hi_l, strict=True))
-        ]
+        lo_l, hi_l = self._lower_list, self._upper_list
+        feasible = [r for r in results if _within_limits(r[3], lo_l, hi_l)]
         if not feasible:
             raise SolverError(
                 "nearest: no candidate on the feasible θ1 intervals "
@@ -545,7 +543,7 @@ class ArmarIK:
                 "joint limits (inconsistent scan); please report this pose"
             )
         val, t, s, q = min(feasible, key=lambda r: r[0])
-        return np.clip(np.array(q), self.lower, self.upper), int(s), float(t)
+        return np.array(clip_to_limits(q, lo_l, hi_l)), int(s), float(t)
 
     # -- the paper's elbow-height route (cross-check) ---------------------------------
     def elbow_height_intervals(self, T) -> list[tuple[float, float]]:
@@ -746,6 +744,13 @@ def _not_rigid(Ts: np.ndarray) -> np.ndarray:
     bad |= det <= 0
     bad |= np.abs(Ts[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > _ORTHO_TOL
     return bad
+
+
+def _within_limits(q, lower, upper) -> bool:
+    """Say whether q (7 angles) is within the limits: LIMIT_TOL, widened for θ3, θ5 (conditioned_tol)."""
+    wide = LIMIT_TOL + conditioned_tol(math.sin(q[3]))
+    tols = (LIMIT_TOL, LIMIT_TOL, wide, LIMIT_TOL, wide, LIMIT_TOL, LIMIT_TOL)
+    return all(lo - tol <= x <= hi + tol for x, lo, hi, tol in zip(q, lower, upper, tols, strict=True))
 
 
 def _dot(a, b) -> float:

@@ -16,6 +16,10 @@
 #include <string.h>
 
 #define LIMIT_TOL 1e-10
+#define COND_GAIN 16.0 /* closed_form.COND_GAIN: θ3, θ5 tolerance near the stretched elbow */
+#define COND_CAP 1e-7
+#define WRAP_SLACK (LIMIT_TOL + COND_CAP) /* closed_form._WRAP_SLACK */
+#define ULP 2.220446049250313e-16
 #define EPS 1e-14
 #define SECTIONS 33
 #define BRACKET_TOL 1e-13
@@ -61,6 +65,15 @@ static double pymod(double x, double m) {
 }
 
 static double wrap(double x, double lo) { return lo - LIMIT_TOL + pymod(x - lo + LIMIT_TOL, TWO_PI); }
+
+/* closed_form._wrap35: θ3 and θ5 into [lo − WRAP_SLACK, lo − WRAP_SLACK + 2π) */
+static double wrap35(double x, double lo) { return lo - WRAP_SLACK + pymod(x - lo + WRAP_SLACK, TWO_PI); }
+
+/* closed_form.conditioned_tol: the extra limit tolerance of θ3 and θ5 at sin θ4 = s4 */
+static double conditioned_tol(double s4) {
+    double s2 = s4 * s4;
+    return s2 * COND_CAP <= COND_GAIN * ULP ? COND_CAP : COND_GAIN * ULP / s2;
+}
 
 /* min, max and clamp of numbers that are not NaN (fmin/fmax are library calls at -O2) */
 static inline double dmin(double a, double b) { return a < b ? a : b; }
@@ -125,8 +138,9 @@ static int forearm_and_wrist(const Pose *P, const Elbow *e, int s, int check, do
     double fx = (e->vx - lu * ux) / lf, fy = (e->vy - lu * uy) / lf, fz = (wz - lu * uz) / lf;
     double x2x = s2 * c1, x2y = s2 * s1, x2z = c2;
     double y3 = fx * x2x + fy * x2y + fz * x2z, x3 = -(fx * s1 - fy * c1);
-    double th3 = wrap(atan2(y3, x3), P->lo[2]);
-    if (check && th3 > P->hi[2] + LIMIT_TOL) return 0;
+    double th3 = wrap35(atan2(y3, x3), P->lo[2]);
+    double tol35 = LIMIT_TOL + conditioned_tol(s4);
+    if (check && !(th3 >= P->lo[2] - tol35 && th3 <= P->hi[2] + tol35)) return 0;
     double r3 = sqrt(x3 * x3 + y3 * y3);
     double c3 = r3 > 0.0 ? x3 / r3 : 1.0, s3 = r3 > 0.0 ? y3 / r3 : 0.0;
     double X3x = -s3 * x2x + c3 * s1, X3y = -s3 * x2y - c3 * c1, X3z = -s3 * x2z;
@@ -142,8 +156,8 @@ static int forearm_and_wrist(const Pose *P, const Elbow *e, int s, int check, do
     double oz = Z4x * R[0][1] + Z4y * R[1][1] + Z4z * R[2][1];
     double r5 = sqrt(ox * ox + oy * oy);
     double c5 = r5 > 0.0 ? -ox / r5 : 1.0, s5 = r5 > 0.0 ? -oy / r5 : 0.0;
-    double th5 = wrap(atan2(-oy, -ox), P->lo[4]);
-    if (check && th5 > P->hi[4] + LIMIT_TOL) return 0;
+    double th5 = wrap35(atan2(-oy, -ox), P->lo[4]);
+    if (check && !(th5 >= P->lo[4] - tol35 && th5 <= P->hi[4] + tol35)) return 0;
     double th6 = atan2(-oz, -c5 * ox - s5 * oy);
     if (check && (th6 < P->lo[5] - LIMIT_TOL || th6 > P->hi[5] + LIMIT_TOL)) return 0;
     double th7 = atan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay);
@@ -153,6 +167,20 @@ static int forearm_and_wrist(const Pose *P, const Elbow *e, int s, int check, do
     q[5] = th6;
     q[6] = th7;
     return 1;
+}
+
+/* closed_form.clip_to_limits: q (7) clipped into the limits in place, θ3 + θ5 kept where
+ * θ4 < 60° (the joint not clipped moves by the opposite of the other's change, when in range) */
+static void clip_q(const Pose *P, double *q) {
+    double raw[7];
+    memcpy(raw, q, sizeof(raw));
+    for (int j = 0; j < 7; j++) q[j] = clamp(q[j], P->lo[j], P->hi[j]);
+    if (!(raw[3] < PI / 3)) return;
+    for (int j = 2; j <= 4; j += 2) {
+        int k = 6 - j;
+        double d = q[j] - raw[j], moved = raw[k] - d;
+        if (d != 0.0 && q[k] == raw[k] && moved >= P->lo[k] && moved <= P->hi[k]) q[k] = moved;
+    }
 }
 
 /* closed_form.solve_scalar: the (0–2) solutions within the limits at θ1, clipped; count */
@@ -170,7 +198,7 @@ static int solve_at(const Pose *P, double th1, double (*sols)[7]) {
         q[0] = th1;
         q[1] = th2;
         q[3] = e.th4;
-        for (int j = 0; j < 7; j++) q[j] = clamp(q[j], P->lo[j], P->hi[j]);
+        clip_q(P, q);
         n++;
     }
     return n;
@@ -197,15 +225,18 @@ static double joint_margin(const Pose *P, int j, double x) {
 
 /* closed_form.scanned_margin: the smallest of those of θ3, θ5, θ6, θ7 */
 static double margin_of(const Pose *P, const double *q) {
-    double m = INFINITY;
-    for (int k = 0; k < 4; k++) m = dmin(m, joint_margin(P, SCANNED[k], q[SCANNED[k]]));
+    double m = INFINITY, extra = conditioned_tol(sin(q[3]));
+    for (int k = 0; k < 4; k++) m = dmin(m, joint_margin(P, SCANNED[k], q[SCANNED[k]]) + (k < 2 ? extra : 0.0));
     return m;
 }
 
-static int within(const Pose *P, const double *q, const int *joints, int n) {
+/* the joints within their limits to LIMIT_TOL, θ3's and θ5's widened by conditioned_tol(s4) */
+static int within(const Pose *P, const double *q, const int *joints, int n, double s4) {
+    double wide = LIMIT_TOL + conditioned_tol(s4);
     for (int k = 0; k < n; k++) {
         int j = joints[k];
-        if (!(q[j] >= P->lo[j] - LIMIT_TOL && q[j] <= P->hi[j] + LIMIT_TOL)) return 0;
+        double tol = (j == 2 || j == 4) ? wide : LIMIT_TOL;
+        if (!(q[j] >= P->lo[j] - tol && q[j] <= P->hi[j] + tol)) return 0;
     }
     return 1;
 }
@@ -228,14 +259,15 @@ static void evaluate_branch(const Pose *P, const Elbow *e, double th1, int s, Po
     q[3] = e->th4;
     pt->exists = 1;
     pt->ok = 0;
-    pt->base = within(P, q, CLOSED, 3);
+    pt->base = within(P, q, CLOSED, 3, e->s4);
     if (!pt->base) { /* the wrist is not needed where θ1, θ2 or θ4 already fail */
         q[2] = q[4] = q[5] = q[6] = NAN;
         return;
     }
     forearm_and_wrist(P, e, s, 0, q);
-    pt->ok = within(P, q, ALL, 7);
-    for (int k = 0; k < 4; k++) pt->mg[k] = joint_margin(P, SCANNED[k], q[SCANNED[k]]);
+    pt->ok = within(P, q, ALL, 7, e->s4);
+    double extra = conditioned_tol(e->s4);
+    for (int k = 0; k < 4; k++) pt->mg[k] = joint_margin(P, SCANNED[k], q[SCANNED[k]]) + (k < 2 ? extra : 0.0);
 }
 
 /* branch s at θ1 (s = 2: both, into pt[0] and pt[1]) */
@@ -925,11 +957,12 @@ static int nearest_in(const Pose *P, const Scan *sc, const double *qr, const dou
     if (status == 0) {
         const Result *rs = results.v, *best = NULL;
         for (int i = 0; i < results.n; i++) /* the candidates within the limits only */
-            if (within(P, rs[i].q, ALL, 7) && (!best || rs[i].val < best->val)) best = &rs[i];
+            if (within(P, rs[i].q, ALL, 7, sin(rs[i].q[3])) && (!best || rs[i].val < best->val)) best = &rs[i];
         if (!best) {
             status = 2; /* intervals, but no candidate within the limits: an inconsistent scan */
         } else {
-            for (int j = 0; j < 7; j++) q_out[j] = clamp(best->q[j], P->lo[j], P->hi[j]);
+            memcpy(q_out, best->q, 7 * sizeof(double));
+            clip_q(P, q_out);
             info[0] = best->s;
             info[1] = best->t;
             info[2] = best->val;
@@ -1030,7 +1063,11 @@ int armar_scan(const double *T, const double *arm, const double *window, int n_s
                 branch(&P, sc.g.th[i], s, full);
                 x = full;
             }
-            for (int j = 0; j < 7; j++) q[14 * i + 7 * s + j] = pt->exists ? clamp(x[j], P.lo[j], P.hi[j]) : NAN;
+            double *out = q + 14 * i + 7 * s;
+            memcpy(out, x, 7 * sizeof(double));
+            if (pt->exists) clip_q(&P, out);
+            else
+                for (int j = 0; j < 7; j++) out[j] = NAN;
         }
     }
     for (int s = 0; s < 2; s++)
@@ -1058,7 +1095,10 @@ void armar_solve_batch(int n, const double *Ts, const double *arm, const double 
         for (int s = 0; s < 2; s++) {
             double *out = q + 14 * i + 7 * s;
             ok[2 * i + s] = (unsigned char)pt[s].ok;
-            for (int j = 0; j < 7; j++) out[j] = pt[s].ok ? clamp(pt[s].q[j], P.lo[j], P.hi[j]) : NAN;
+            memcpy(out, pt[s].q, 7 * sizeof(double));
+            if (pt[s].ok) clip_q(&P, out);
+            else
+                for (int j = 0; j < 7; j++) out[j] = NAN;
         }
     }
 }
