@@ -21,7 +21,9 @@ crosses ψ = ±π is reported as two, one ending at π and one starting at −π
 Near the stretched elbow, where the pose fixes θ4 (and with it the other joints) only to
 δ4 (``ArmAngleForm.setup``), the limits of the pose are widened by its τ = ``ps.tau``
 (lo − τ, hi + τ for the roots, the wrap cut and the test): a joint on its limit is not
-lost to θ4's uncertainty. Away from there τ ≈ 1e-14 rad.
+lost to θ4's uncertainty. Away from there τ ≈ 1e-14 rad. The roots are taken at
+lo − τ − CUT_SLACK (hi + τ + CUT_SLACK) and the cells tested to that tolerance, so that every
+interval end is within LIMIT_TOL of the limits with CUT_SLACK to spare.
 """
 
 from __future__ import annotations
@@ -33,6 +35,12 @@ import numpy as np
 __all__ = ["LIMIT_TOL", "limit_roots", "feasible_cells", "assemble"]
 
 LIMIT_TOL = 1e-10  # rad: a joint this close outside its limit counts as within (and is clipped)
+# rad: the cuts sit this far outside the limits (plus τ) and a cell counts as feasible when its
+# middle is within that (half LIMIT_TOL): a feasible cell then stays within the cut, so its end
+# points are within LIMIT_TOL with half of it to spare. With the cuts at the limits and the test
+# at LIMIT_TOL, a cell whose middle was within LIMIT_TOL could end where a joint was beyond it
+# (θ5 1.8e-10 below its limit at the interval's end, 3e-8 past its true end)
+CUT_SLACK = 0.5 * LIMIT_TOL
 _TANGENT = ((0, 0, 1), (2, 3, 4), (4, 5, 6), (6, 8, 9))  # (joint, N value, D value)
 _COSINE = ((1, 2, 0), (5, 7, 1))  # (joint, U value, which φ)
 
@@ -79,12 +87,13 @@ def feasible_cells(form, ps, lower: np.ndarray, upper: np.ndarray):
     Returns
     -------
     points : (P,) sorted cut points, −π and π included
-    at_points : (P, 8) bool, every joint within its limits (± LIMIT_TOL + τ) at the point
-    in_cells : (P − 1, 8) bool, the same at the middle of each cell
+    at_points : (P, 8) bool, every joint within its limits (± LIMIT_TOL + 1.05 τ) at the point
+    in_cells : (P − 1, 8) bool, the same to ± CUT_SLACK + 1.05 τ at the middle of each cell
+        (the cuts are the roots of every joint at its limits ± (CUT_SLACK + τ))
     angles : (P, 8, 7) the joint angles at the points
     """
-    tau = float(ps.tau[0])
-    roots = [limit_roots(ps.values[0, i4], form.phi, lower - tau, upper + tau) for i4 in (0, 1)]
+    cut = float(ps.tau[0]) + CUT_SLACK
+    roots = [limit_roots(ps.values[0, i4], form.phi, lower - cut, upper + cut) for i4 in (0, 1)]
     pts = np.concatenate([np.concatenate(roots), [-math.pi, math.pi]])
     pts = np.unique(pts[np.isfinite(pts)])
     keep = np.concatenate([[True], np.diff(pts) > 1e-15])
@@ -92,9 +101,10 @@ def feasible_cells(form, ps, lower: np.ndarray, upper: np.ndarray):
     pts[-1] = math.pi
     mids = 0.5 * (pts[:-1] + pts[1:])
     q = form.angles(ps, np.concatenate([pts, mids])[None], lower=lower, upper=upper)[0]
-    ok = form.within(ps, q[None], lower=lower, upper=upper)[0]  # NaN → False
     P = pts.size
-    return pts, ok[:P], ok[P:], q[:P]
+    at = form.within(ps, q[None, :P], lower=lower, upper=upper)[0]  # NaN → False
+    cells = form.within(ps, q[None, P:], lower=lower + CUT_SLACK, upper=upper - CUT_SLACK)[0]
+    return pts, at, cells, q[:P]
 
 
 def assemble(points: np.ndarray, at_points: np.ndarray, in_cells: np.ndarray) -> list[list[tuple]]:

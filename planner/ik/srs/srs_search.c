@@ -16,6 +16,7 @@
 #define PI 3.14159265358979311600
 #define TWO_PI 6.28318530717958623200
 #define LIMIT_TOL 1e-10
+#define CUT_SLACK (0.5 * LIMIT_TOL) /* intervals.CUT_SLACK: the cuts and the cell test */
 #define STRETCH_SNAP 1e-14    /* 1 - |reach| below this: theta4 exactly at the double root */
 #define SLACK_GAIN 4.0        /* tau = this times theta4's uncertainty (arm_angle.py _SLACK_GAIN) */
 #define MISFIT_CAP 1e-2       /* the most extra slack of an outer angle on a misfit arm */
@@ -315,9 +316,9 @@ static void elbow_angles(const Arm *a, const Pose *p, int e, double s, double c,
 /* within the limits widened by LIMIT_TOL and the pose's tau, and on a misfit arm the outer
    angles of a nearly aligned triple by min(misfit_slack / sigma, MISFIT_CAP)
    (ArmAngleForm.within) */
-static int within(const Arm *a, const Pose *p, const double *q) {
+static int within_by(const Arm *a, const Pose *p, const double *q, double shrink) {
     double tol[7];
-    for (int j = 0; j < 7; j++) tol[j] = LIMIT_TOL + TAU_MARGIN * p->tau;
+    for (int j = 0; j < 7; j++) tol[j] = LIMIT_TOL + TAU_MARGIN * p->tau - shrink;
     if (a->misfit_slack > 0.0)
         for (int t = 0; t < 2; t++) {
             int i = t ? 4 : 0;
@@ -330,6 +331,8 @@ static int within(const Arm *a, const Pose *p, const double *q) {
         if (!(q[j] >= a->lower[j] - tol[j] && q[j] <= a->upper[j] + tol[j])) return 0;
     return 1;
 }
+
+static int within(const Arm *a, const Pose *p, const double *q) { return within_by(a, p, q, 0.0); }
 
 /* all 8 branches at psi: q (8, 7), NaN where the elbow has no root */
 void srs_angles(const double *arm, const double *pose, int n, const double *psi, double *out) {
@@ -497,14 +500,15 @@ static int cut_points(const Arm *a, const Pose *p, int e, double *pts) {
     int n = 0;
     for (int m = 0; m < 4; m++)
         for (int l = 0; l < 2; l++) {
-            double beta = l ? a->upper[TJ[m]] + p->tau : a->lower[TJ[m]] - p->tau, cb = cos(beta), sb = sin(beta);
+            double cut = p->tau + CUT_SLACK;
+            double beta = l ? a->upper[TJ[m]] + cut : a->lower[TJ[m]] - cut, cb = cos(beta), sb = sin(beta);
             const double *N = p->V[e][TN[m]], *D = p->V[e][TD[m]];
             n += sinusoid_roots(N[0] * cb - D[0] * sb, N[1] * cb - D[1] * sb, N[2] * cb - D[2] * sb, pts + n);
         }
     for (int m = 0; m < 2; m++)
         for (int l = 0; l < 2; l++) {
             int j = m ? 5 : 1;
-            double beta = l ? a->upper[j] + p->tau : a->lower[j] - p->tau;
+            double beta = l ? a->upper[j] + p->tau + CUT_SLACK : a->lower[j] - p->tau - CUT_SLACK;
             const double *U = p->V[e][m ? 7 : 2];
             n += sinusoid_roots(U[0], U[1], U[2] - cos(beta - a->phi[m]), pts + n);
         }
@@ -534,7 +538,7 @@ static void elbow_intervals(const Arm *a, const Pose *p, int e, double (*ivs)[MA
     for (int i = 0; i + 1 < P; i++) {
         double m = 0.5 * (pts[i] + pts[i + 1]);
         elbow_angles(a, p, e, sin(m), cos(m), q);
-        for (int r = 0; r < 4; r++) cell[i][r] = within(a, p, q[r]);
+        for (int r = 0; r < 4; r++) cell[i][r] = within_by(a, p, q[r], CUT_SLACK);
     }
     for (int r = 0; r < 4; r++) counts[r] = 0;
     for (int i = 0; i < P; i++) {
