@@ -206,12 +206,6 @@ def test_panda_nearest_is_global_many(panda_case, case):
 
 
 # -- ARMAR: θ1 ----------------------------------------------------------------------------------
-def armar_usable(ik, T, q) -> bool:
-    """False for a nearly stretched elbow (θ4 < 1e-2) with joints exactly at a limit (open)."""
-    at_limit = np.any((q == ik.arm.lower) | (q == ik.arm.upper))
-    return not (q[3] < 1e-2 and at_limit)
-
-
 def armar_tol(q) -> float:
     """Return 1e-9 + 2e-15 / sin²θ4 [rad].
 
@@ -222,16 +216,16 @@ def armar_tol(q) -> float:
 
 
 def armar_check(arm, ik, case, n=4001):
-    check_global(arm, ik, case, arm.lower[0], arm.upper[0], n, usable=armar_usable, tol=armar_tol)
+    check_global(arm, ik, case, arm.lower[0], arm.upper[0], n, tol=armar_tol)
 
 
-@pytest.mark.xfail(strict=True, reason="open: the seed's θ1 is a one-point interval the search misses")
-def test_armar_open_stretched_at_the_limits(arm, ik):
+def test_armar_stretched_at_the_limits(arm, ik):
     """θ1, θ2, θ5, θ6, θ7 exactly at their lower limits, θ4 = 1e-3 (nearly stretched).
 
-    At θ1 = its lower limit branch σ = +1 computes θ5 about 4e-10 below its limit 0 (dθ5/dθ1 ≈
-    −4000 so near the stretched elbow): wrapped to 2π, beyond the limit tolerance 1e-10, so the
-    seed's own θ1 is not feasible and nearest returns a solution 4.93 away.
+    At θ1 = its lower limit branch σ = +1 computes θ5 9.5e-10 below its limit 0 (θ3 and θ5 are
+    accurate to ~ε / sin²θ4 only): it was wrapped to 2π, beyond the tolerance 1e-10, so the
+    seed's own θ1 was not feasible and nearest answered 4.93 away. θ3's and θ5's tolerance now
+    scales with 1 / sin²θ4, and the clip keeps θ3 + θ5: nearest returns q.
     """
     q = np.array([-math.pi / 2, -math.pi / 2, 0.174532925, 1e-3, 0.0, -math.pi / 4, -math.pi / 4])
     q = np.clip(q, arm.lower, arm.upper)
@@ -258,11 +252,13 @@ def srs_case():
     return arm, SrsIK(arm)
 
 
-@pytest.mark.xfail(strict=True, reason="open: the search misses the interval end next to ψ")
-def test_srs_open_at_two_limits(srs_case):
+def test_srs_at_two_limits(srs_case):
     """θ4, θ5 exactly at their lower limits, θ2 1e-8 above its lower limit.
 
-    ψ lies 3e-8 inside its interval's end; q_ref moves θ7 by 0.01 and nearest answers 0.116 away.
+    ψ lies 3e-8 inside its interval's end, where θ5 crosses its limit; the interval used to
+    end at θ2's root, 3e-8 further, where θ5 is 1.8e-10 below its limit (wrapped by 2π): the
+    cell between was tested feasible at its middle. q_ref moves θ7 by 0.01 and nearest
+    answered 0.116 away; the cuts now sit half the tolerance beyond the limits.
     """
     arm, ik = srs_case
     u = np.array([0.5, 1e-5, 0.4375, 0.0, 0.0, 0.009765625, 0.5])
@@ -291,9 +287,13 @@ def near_case():
     return arm, analytic(arm)
 
 
-@pytest.mark.xfail(strict=True, reason="open: the ideal arm's nearest and the local solve both miss")
-def test_near_open_far_reference(near_case):
-    """Joints 1, 3 at their lower, 4 and 7 near their upper limits, q_ref 2.83 away: 3.38."""
+def test_near_far_reference_next_to_the_elbow_limit(near_case):
+    """Joints 1, 3 at their lower, 4 and 7 near their upper limits, q_ref 2.83 away.
+
+    q's θ4 (2.0940, 2e-4 inside its limit) has its counterpart on the ideal arm only at 2.0968,
+    beyond the limit: the ideal arm had no solution, the local solve answered 3.38 away. The
+    ideal arm with widened ranges seeds the polish (2.8301 < 2.8302 of q).
+    """
     arm, ik = near_case
     q = np.array([-2.9660817787349067, -0.42521289023967435, -2.96630099069201, 2.0940011741996343,
                   2.5485495178504616, -1.2580068259542343, 3.0535384132959247])  # fmt: skip

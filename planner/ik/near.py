@@ -73,6 +73,8 @@ _GRID = 24  # values of the redundancy parameter that seed nearest when its firs
 _POLISHED = 24  # ... of whose solutions the nearest are polished until this many reach the pose
 _STARTS = 8  # ... and of those the nearest this many descended
 _BENDS = 6  # elbow angles across the stretched elbow's band that seed it there
+_WIDEN_GAIN = 32.0  # the widened ideal arm's ranges: this times the deviation more at each end ...
+_WIDEN_CAP = 0.05  # rad ... up to this
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -368,6 +370,7 @@ class NearIK:
         self.lower.setflags(write=False)
         self.upper.setflags(write=False)
         self._hold = {"armar": 0, "panda": 6, "srs": None}[near.kind]
+        self._wide: list = []  # [] before the first use, then [the widened ideal solver or None]
         self._polisher = Polisher(arm)
         reach = float(sum(np.linalg.norm(j.placement[:3, 3]) for j in arm.joints))
         self._gain = (
@@ -527,6 +530,8 @@ class NearIK:
                     seed = self.ideal.nearest(pulled, ref, weights=w, **options)
                 except (Unreachable, SolverError):
                     seed = None
+        if seed is None:  # none within the ideal arm's limits: the nearest of its widened ranges
+            seed = self._wide_nearest(T, ref, w, options)
         best = None if seed is None else self._refine(T, seed, ref, w)
         if best is not None and not self._doubtful(T, best):
             # near a limit the ideal arm's nearest can lie in another region than the arm's:
@@ -541,18 +546,21 @@ class NearIK:
         found = [] if best is None else [best]
         grid = self._grid()
         rows = []
-        for pose in [target, *self._elbow_poses(T)]:
+        wide = self._widened()
+        sources = [(self.ideal, pose) for pose in [target, *self._elbow_poses(T)]]
+        sources += [] if wide is None else [(wide, T)]
+        for solver, pose in sources:
             try:  # the grid, and every feasible interval's ends and middle (narrow ones included)
-                ivs = self.ideal.intervals(pose)
+                ivs = solver.intervals(pose)
             except (InvalidInput, SolverError):
                 continue
             ends = [x for lo, hi in ivs for x in (lo, 0.5 * (lo + hi), hi)]
             for t in np.concatenate([grid, ends]):  # one pose at many parameters: coefficients reused
                 try:
-                    rows.append(self.ideal.solve(pose, float(t)))
+                    rows.append(solver.solve(pose, float(t)))
                 except (InvalidInput, SolverError):
                     continue
-        seeds = np.concatenate(rows) if rows else np.zeros((0, 7))
+        seeds = np.clip(np.concatenate(rows), self.lower, self.upper) if rows else np.zeros((0, 7))
         gap = (seeds - ref) ** 2
         seeds = seeds[np.argsort(gap.sum(1) if w is None else gap @ w)]
         polished = []
@@ -574,6 +582,36 @@ class NearIK:
         if found:
             return min(found, key=lambda x: _dist(x, ref, w))
         return self._numeric(T, ref, w)
+
+    def _widened(self):
+        """Return the ideal arm's closed form with its ranges widened, or None (built at first use).
+
+        Each range grows by min(32 δ, 0.05) rad at both ends (δ the deviation; at most a quarter
+        of what the range lacks of a full turn). The real arm's solutions next to a limit can
+        have counterparts on the ideal arm only beyond it (the rtb-data iiwa's θ4 at 2.0940
+        of 2.0942 needs 2.0968 on the ideal arm): those seed the polish, clipped into the limits.
+        """
+        if not self._wide:
+            from planner.ik.analytic import analytic
+
+            room = np.maximum(2.0 * math.pi - (self.upper - self.lower), 0.0)
+            widen = np.minimum(min(_WIDEN_GAIN * self.deviation, _WIDEN_CAP), 0.25 * room)
+            try:
+                arm = self.ideal_arm.with_limits(lower=self.lower - widen, upper=self.upper + widen)
+                self._wide.append(analytic(arm))
+            except InvalidInput:
+                self._wide.append(None)
+        return self._wide[0]
+
+    def _wide_nearest(self, T: np.ndarray, ref: np.ndarray, w, options) -> np.ndarray | None:
+        """Return the widened ideal arm's nearest to ref, clipped into the limits, or None."""
+        wide = self._widened()
+        if wide is None:
+            return None
+        try:
+            return np.clip(wide.nearest(T, ref, weights=w, **options), self.lower, self.upper)
+        except (Unreachable, SolverError):
+            return None
 
     def _grid(self) -> np.ndarray:
         """Return the redundancy parameter's grid of the fallback seeds (:data:`_GRID` values).
