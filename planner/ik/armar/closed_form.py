@@ -55,14 +55,14 @@ __all__ = [
 ]
 
 LIMIT_TOL = 1e-10  # rad: a joint this close outside its limit counts as within (and is clipped)
-# θ3 and θ5 near the stretched elbow: the closed form computes them to ~4 ε / sin²θ4 only (θ2 =
+# θ3 and θ5 near the stretched elbow: the closed form computes them to ~c ε / sin²θ4 only (θ2 =
 # γ ± acos(k/r) loses ε / θ4 where k/r → 1, and θ3 = atan2 of two numbers of size sin θ4
-# magnifies that by 1 / θ4; measured 9.5e-10 at θ4 = 1e-3), their errors opposite (θ3 + θ5,
-# the rotation about the common axis, is exact). Their limit tolerance is LIMIT_TOL +
-# min(COND_GAIN ε / sin²θ4, COND_CAP): a joint at its limit stays within tolerance at every
-# θ4, so a configuration with θ3 or θ5 at a limit is found at its own θ1
-COND_GAIN = 16.0
-COND_CAP = 1e-7  # rad: the largest such allowance (sin θ4 ≤ 6e-5); the answer is FK-verified
+# magnifies that by 1 / θ4; measured c = 4 … 21: 9.5e-10 and 4.6e-9 at θ4 = 1e-3), their
+# errors opposite (θ3 + θ5, the rotation about the common axis, is exact). Their limit
+# tolerance is LIMIT_TOL + min(COND_GAIN ε / sin²θ4, COND_CAP): a joint at its limit stays
+# within tolerance at every θ4, so a configuration with θ3 or θ5 at a limit is found at its θ1
+COND_GAIN = 64.0
+COND_CAP = 1e-6  # rad: the largest such allowance (from sin θ4 ≈ 1.2e-4 down); answers are FK-verified
 _EPS = 1e-14  # slack on |cos| ≤ 1 (rounding) before a pose counts as out of reach at this θ1
 _TWO_PI = 2.0 * math.pi
 _WRAP_SLACK = LIMIT_TOL + COND_CAP  # θ3, θ5 are wrapped into [lower − this, lower − this + 2π)
@@ -70,7 +70,7 @@ _ULP = 2.220446049250313e-16  # the spacing of doubles at 1.0
 
 
 def conditioned_tol(s4: float) -> float:
-    """Return the extra limit tolerance [rad] of θ3 and θ5 at sin θ4 = ``s4``: min(16 ε / s4², 1e-7).
+    """Return the extra limit tolerance [rad] of θ3 and θ5 at sin θ4 = ``s4``: min(64 ε / s4², 1e-6).
 
     Their limit tolerance is LIMIT_TOL plus this (see ``COND_GAIN``): the accuracy of the
     closed form's θ3 and θ5 near the stretched elbow.
@@ -83,16 +83,16 @@ def clip_to_limits(q, lower, upper) -> list[float]:
     """Return q (7 angles) clipped into the limits, θ3 + θ5 kept where θ4 < 60°.
 
     A θ3 (θ5) outside its range by δ is set to its limit and θ5 (θ3) moved by the opposite of
-    that change, when that keeps θ5 (θ3) in its range: near the stretched elbow the two turn
-    about nearly one axis, the closed form's error lies along θ3 − θ5, and the pose changes
-    by δ · 2 sin(θ4 / 2) ≤ δ instead of δ (plain clipping; used otherwise).
+    that change, as far as its own range allows: near the stretched elbow the two turn about
+    nearly one axis, the closed form's error lies along θ3 − θ5, and the pose changes by
+    δ · 2 sin(θ4 / 2) ≤ δ instead of δ (plain clipping; used for θ4 ≥ 60°).
     """
     x = [min(max(v, lo), hi) for v, lo, hi in zip(q, lower, upper, strict=True)]
     if q[3] < math.pi / 3:
         for j, k in ((2, 4), (4, 2)):
             d = x[j] - q[j]  # the change of joint j by clipping
-            if d != 0.0 and x[k] == q[k] and lower[k] <= q[k] - d <= upper[k]:
-                x[k] = q[k] - d
+            if d != 0.0 and x[k] == q[k]:
+                x[k] = min(max(q[k] - d, lower[k]), upper[k])
     return x
 
 
@@ -523,7 +523,7 @@ def _clip_arrays(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
     bent = raw[..., 3] < math.pi / 3
     for j, k in ((2, 4), (4, 2)):
         d = q[..., j] - raw[..., j]
-        moved = raw[..., k] - d
+        moved = np.clip(raw[..., k] - d, lower[k], upper[k])
         with np.errstate(invalid="ignore"):
-            keep = bent & (d != 0.0) & (q[..., k] == raw[..., k]) & (moved >= lower[k]) & (moved <= upper[k])
+            keep = bent & (d != 0.0) & (q[..., k] == raw[..., k])
         q[..., k] = np.where(keep, moved, q[..., k])

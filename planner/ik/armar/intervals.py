@@ -31,7 +31,9 @@ below 1e-13 rad: by regula falsi (Illinois) on the smallest signed limit margin 
 θ5, θ6, θ7, which is continuous in θ1, or by bisection next to a closed-form event.
 Interval ends at the closed-form events are exact (the grid contains them); the
 others are exact to ~1e-13 rad, where θ3, θ5, θ6, θ7 are within their limits up to half
-of ``LIMIT_TOL`` (the solution there is clipped by at most 5e-11 rad).
+of ``LIMIT_TOL`` (the solution there is clipped by at most 5e-11 rad), θ3's and θ5's
+widened by :func:`planner.ik.armar.closed_form.conditioned_tol` (near the stretched elbow,
+where the closed form computes them to ~ε / sin²θ4 only).
 
 Between two grid points (step ≈ 2.6 mrad by default) feasibility could change twice: a
 narrow feasible window, or a narrow infeasible dip. These are searched for with the
@@ -180,11 +182,14 @@ def _quadratic_roots(a2: float, a1: float, a0: float) -> list[float]:
     return roots
 
 
-def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN, window=None) -> Scan:
+def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN, window=None, known=None) -> Scan:
     """Evaluate both branches on the θ1 grid and refine every feasibility change.
 
     ``window`` = (lo, hi) restricts the scan to θ1 ∈ [lo, hi] ∩ θ1's range: the points of
     the same grid inside it, plus its two bounds, which then end the intervals that cross them.
+    ``known`` (a θ1 [rad] with a solution within the limits, e.g. nearest's probe) joins the
+    grid: near the stretched elbow, with several joints on their limits, the feasible set
+    around it can be narrower (~1e-10 rad) than any grid or window search resolves.
     """
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
@@ -205,6 +210,8 @@ def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN, window=Non
             mid = 0.5 * (lo_w + hi_w)
             lo_w, hi_w = max(mid - 1e-9, lower[0]), min(mid + 1e-9, upper[0])
         theta = np.concatenate([[lo_w], theta[(theta > lo_w) & (theta < hi_w)], [hi_w]])
+    if known is not None and theta[0] < known < theta[-1] and known not in theta:
+        theta = np.insert(theta, int(np.searchsorted(theta, known)), known)
     q, exists, inlim, margin = solve_arrays(lengths, lower, upper, w, R, theta, margins=True)
     theta, q, exists, inlim, margin = _subdivide(lengths, lower, upper, w, R, theta, q, exists, inlim, margin)
     ok = exists & inlim.all(axis=-1)
@@ -255,8 +262,9 @@ def _hidden_windows(lengths, lower, upper, w, R, theta, base_ok, margin) -> np.n
     """θ1 values where feasibility differs from both ends of their grid cell.
 
     ``margin`` (M, 2, 4) holds the signed distances of θ3, θ5, θ6, θ7 to their ranges
-    (continuous in θ1). With S_j the largest change of margin j over the cell and its two
-    neighbours (a local Lipschitz estimate), a cell is searched when
+    (continuous in θ1); m_j below is that plus LIMIT_TOL (≥ 0: within the limits' tolerance).
+    With S_j the largest change of margin j over the cell and its two neighbours (a local
+    Lipschitz estimate), a cell is searched when
 
     * both ends are infeasible and every joint violated at an end could rise to 0 inside
       it, max(m_j at the ends) + 2 S_j ≥ 0 — a hidden feasible window; or
@@ -267,7 +275,9 @@ def _hidden_windows(lengths, lower, upper, w, R, theta, base_ok, margin) -> np.n
     negative (dips) by vectorized 33-point sections; returns the θ1 values found.
     """
     # both branches at once: arrays (M, 2, 4) of the margins, (M − 1, 2, 4) per cell
-    m = np.where(base_ok[..., None], margin, np.nan)
+    # the margins plus LIMIT_TOL: ≥ 0 exactly where a joint counts as within its limits (as the
+    # grid's feasibility; a joint on its limit computed −1e-15 outside is not a violation)
+    m = np.where(base_ok[..., None], margin + LIMIT_TOL, np.nan)
     d = np.abs(np.diff(m, axis=0))  # change over each cell
     dpad = np.concatenate([d[:1], d, d[-1:]], axis=0)
     with np.errstate(invalid="ignore"):
@@ -297,10 +307,13 @@ def _section_search(lengths, lower, upper, w, R, a, b, br, sign) -> np.ndarray:
     """Search brackets for points of the opposite feasibility.
 
     Maximize v = sign × (smallest margin) of branch br over brackets [a, b] (all arrays,
-    one vectorized evaluation per round) until a point of the opposite feasibility (v ≥ 0)
-    appears, or the samples show v cannot reach 0 (their maximum plus twice its change to
-    the neighbouring samples is < 0); returns those points. Each round zooms into the two
-    sections around the maximum (the end section when the maximum is at a bracket end).
+    one vectorized evaluation per round) until a point of the opposite feasibility appears
+    (for a window: one with v ≥ ``_END_SLACK``, which the end refinement accepts), or the
+    samples show v cannot reach that (their maximum plus twice its change to the
+    neighbouring samples is below it, and for a window some joint's margin likewise);
+    returns the points of opposite feasibility found.
+    Each round zooms into the two sections around the maximum (the end section when the
+    maximum is at a bracket end).
     """
     frac = np.linspace(0.0, 1.0, _SECTIONS)
     hits = []
@@ -321,8 +334,25 @@ def _section_search(lengths, lower, upper, w, R, a, b, br, sign) -> np.ndarray:
             steps = np.abs(np.stack([val[rows, j] - val[rows, jl], val[rows, jr] - val[rows, j]]))
         change = np.max(np.where(np.isfinite(steps), steps, 0.0), axis=0)
         # keep zooming on an extremum that could still reach 0; one at a bracket end zooms into
-        # the end section (the peak can sit within it: a window ending just past a grid point)
-        live = ~hit.any(axis=1) & (val[rows, j] + 2.0 * change >= 0) & (b - a > _BRACKET_TOL)
+        # the end section (the peak can sit within it: a window ending just past a grid point).
+        # A window goes on until a point the end refinement accepts (margin ≥ _END_SLACK): a
+        # window that is one point at exact limits (several joints on them) is otherwise found
+        # only at a point within LIMIT_TOL, whose interval [t, t] can miss that point
+        window = sign > 0
+        done = np.where(window, val[rows, j] >= _END_SLACK, hit.any(axis=1))
+        target = np.where(window, _END_SLACK, 0.0)
+        reach = val[rows, j] + 2.0 * change >= target
+        # for a window also joint by joint: the smallest margin has a kink where two joints
+        # cross (one steep near the stretched elbow), which its own change does not bound; a
+        # window may be there when every margin could reach the target over the two sections
+        # (n, 3, 4): the margins where the branch exists (also where θ1, θ2 or θ4 fail: the
+        # closed-form events are grid points, a cell's inside can hold them)
+        m3 = np.where(ex[..., None], mg, np.nan)[rows[:, None], np.stack([jl, j, jr], axis=1)]
+        with np.errstate(invalid="ignore"):
+            rise = np.abs(np.diff(m3, axis=1)).max(axis=1)
+            joints = np.all(m3.max(axis=1) + 2.0 * rise >= target[:, None], axis=-1)
+        reach |= window & joints
+        live = ~done & reach & (b - a > _BRACKET_TOL)
         a, b, br, sign = pts[rows, jl][live], pts[rows, jr][live], br[live], sign[live]
     return np.concatenate(hits) if hits else np.empty(0)
 

@@ -372,7 +372,9 @@ class ArmarIK:
         closed form, bracketed by the neighbouring grid points) to ~1e-12 rad in θ1.
         When θ1 = q_ref[0] has a solution (else the nearest of θ1 = q_ref[0] ± 0.03·2^i,
         i < 7, that has one), its distance U bounds the minimum and
-        D ≥ w_1 (θ1 − q_ref,1)² confines the search to |θ1 − q_ref,1| ≤ √(U / w_1).
+        D ≥ w_1 (θ1 − q_ref,1)² confines the search to |θ1 − q_ref,1| ≤ √(U / w_1), and that
+        feasible θ1 joins the scan grid (with several joints on their limits the feasible set
+        around it can be narrower than the grid resolves).
         Near the stretched arm (θ4 → 0) dq/dθ1 is unbounded and the distance is exact
         only to ~1e-8. At the stretched arm itself (the wrist within rounding of l_u + l_f
         from S(ψ), θ4 = 0) θ1 = ψ is the only feasible value and only θ3 + θ5 is fixed:
@@ -433,13 +435,17 @@ class ArmarIK:
         window = None
         if not len(at_ref) and wts[0] > 0:
             at_ref = self._probe(T, q_ref[0])
+        known = float(at_ref[0, 0]) if len(at_ref) else None  # a feasible θ1: on the grid
         if len(at_ref) and wts[0] > 0:
             bound = float(np.min((((at_ref - q_ref) ** 2) * wts).sum(axis=1)))
             r = math.sqrt(bound / wts[0]) * (1 + 1e-9) + 1e-12
             window = (q_ref[0] - r, q_ref[0] + r)
-        sc = self.scan(T, window=window)
+        sc = scan_theta1(
+            self.lengths, self.lower, self.upper, self._wrist(T), T[:3, :3], window=window, known=known
+        )
         if window is not None and not (sc.branch_intervals[0] or sc.branch_intervals[1]):
-            sc = self.scan(T)  # the solution at q_ref[0] sat on a limit: scan everything
+            # the solution at q_ref[0] sat on a limit: scan everything
+            sc = scan_theta1(self.lengths, self.lower, self.upper, self._wrist(T), T[:3, :3], known=known)
         self._require(sc, T)
         return self._nearest_in(sc, T, q_ref, wts)[0]
 

@@ -16,8 +16,8 @@
 #include <string.h>
 
 #define LIMIT_TOL 1e-10
-#define COND_GAIN 16.0 /* closed_form.COND_GAIN: θ3, θ5 tolerance near the stretched elbow */
-#define COND_CAP 1e-7
+#define COND_GAIN 64.0 /* closed_form.COND_GAIN: θ3, θ5 tolerance near the stretched elbow */
+#define COND_CAP 1e-6
 #define WRAP_SLACK (LIMIT_TOL + COND_CAP) /* closed_form._WRAP_SLACK */
 #define ULP 2.220446049250313e-16
 #define EPS 1e-14
@@ -170,7 +170,7 @@ static int forearm_and_wrist(const Pose *P, const Elbow *e, int s, int check, do
 }
 
 /* closed_form.clip_to_limits: q (7) clipped into the limits in place, θ3 + θ5 kept where
- * θ4 < 60° (the joint not clipped moves by the opposite of the other's change, when in range) */
+ * θ4 < 60° (the joint not clipped moves by the opposite of the other's change, within range) */
 static void clip_q(const Pose *P, double *q) {
     double raw[7];
     memcpy(raw, q, sizeof(raw));
@@ -178,8 +178,8 @@ static void clip_q(const Pose *P, double *q) {
     if (!(raw[3] < PI / 3)) return;
     for (int j = 2; j <= 4; j += 2) {
         int k = 6 - j;
-        double d = q[j] - raw[j], moved = raw[k] - d;
-        if (d != 0.0 && q[k] == raw[k] && moved >= P->lo[k] && moved <= P->hi[k]) q[k] = moved;
+        double d = q[j] - raw[j];
+        if (d != 0.0 && q[k] == raw[k]) q[k] = clamp(raw[k] - d, P->lo[k], P->hi[k]);
     }
 }
 
@@ -419,7 +419,7 @@ static int vec_push(Vec *v, double x) {
 /* intervals.scan_theta1, grid part: breakpoints, then at least 3 cells between two of them
  * (step ≤ (θ1max − θ1min)/n_scan) where the closed-form conditions hold at their middle;
  * a window keeps the points of that same grid inside it, and its two ends */
-static int build_grid(const Pose *P, const double *window, int n_scan, Grid *g) {
+static int build_grid(const Pose *P, const double *window, int n_scan, const double *known, Grid *g) {
     double bps[32];
     int nb = breakpoints(P, bps);
     double step = (P->hi[0] - P->lo[0]) / n_scan;
@@ -459,16 +459,41 @@ static int build_grid(const Pose *P, const double *window, int n_scan, Grid *g) 
         th[k++] = hi_w;
         n = k;
     }
+    /* scan_theta1's known: a θ1 with a solution within the limits joins the grid */
+    if (known && g->th[0] < *known && *known < g->th[n - 1]) {
+        int i = n;
+        while (g->th[i - 1] > *known) i--;
+        if (g->th[i - 1] != *known) {
+            memmove(g->th + i + 1, g->th + i, (size_t)(n - i) * sizeof(double));
+            g->th[i] = *known;
+            n++;
+        }
+    }
     g->n = n;
     for (int i = 0; i < n; i++) evaluate(P, g->th[i], 2, &g->pt[2 * i]);
     return 1;
 }
 
+/* the margins of θ3, θ5, θ6, θ7 of branch s at θ1 as evaluate_branch gives them, also where θ1,
+ * θ2 or θ4 fail (which evaluate skips); NaN where the branch does not exist */
+static void margins_at(const Pose *P, double th1, int s, double *mg) {
+    Elbow e;
+    double q[7];
+    if (!elbow(P, th1, &e)) {
+        for (int i = 0; i < 4; i++) mg[i] = NAN;
+        return;
+    }
+    forearm_and_wrist(P, &e, s, 0, q);
+    double extra = conditioned_tol(e.s4);
+    for (int k = 0; k < 4; k++) mg[k] = joint_margin(P, SCANNED[k], q[SCANNED[k]]) + (k < 2 ? extra : 0.0);
+}
+
 /* intervals._section_search for one bracket [a, b] of branch s: maximize v = sign × (smallest
- * margin) by 33-point sections until a point of the opposite feasibility appears, or the
- * samples show v cannot reach 0; the points found are pushed onto hits */
+ * margin) by 33-point sections until a point of the opposite feasibility appears (a window:
+ * one with v ≥ END_SLACK), or the samples show v cannot reach that; the points of opposite
+ * feasibility found are pushed onto hits */
 static int section_search(const Pose *P, double a, double b, int s, double sign, Vec *hits) {
-    double pts[SECTIONS], val[SECTIONS];
+    double pts[SECTIONS], val[SECTIONS], mgs[SECTIONS][4];
     for (int round = 0; round < MAX_ROUNDS; round++) {
         int hit = 0;
         for (int k = 0; k < SECTIONS; k++) {
@@ -483,8 +508,10 @@ static int section_search(const Pose *P, double a, double b, int s, double sign,
             if (pt.base) {
                 double m = dmin(dmin(pt.mg[0], pt.mg[1]), dmin(pt.mg[2], pt.mg[3]));
                 val[k] = sign * m;
+                for (int i = 0; i < 4; i++) mgs[k][i] = pt.mg[i];
             } else {
                 val[k] = -INFINITY;
+                margins_at(P, pts[k], s, mgs[k]);
             }
         }
         int j = 0;
@@ -493,8 +520,22 @@ static int section_search(const Pose *P, double a, double b, int s, double sign,
         int jl = j > 0 ? j - 1 : 0, jr = j < SECTIONS - 1 ? j + 1 : SECTIONS - 1;
         double s1 = fabs(val[j] - val[jl]), s2 = fabs(val[jr] - val[j]);
         double change = fmax(isfinite(s1) ? s1 : 0.0, isfinite(s2) ? s2 : 0.0);
-        /* a maximum at a bracket end zooms into the end section: the peak can sit within it */
-        if (hit || !(val[j] + 2.0 * change >= 0.0) || !(b - a > BRACKET_TOL)) break;
+        /* a maximum at a bracket end zooms into the end section: the peak can sit within it;
+         * a window goes on until a point the end refinement accepts (val ≥ END_SLACK) */
+        int done = sign > 0 ? val[j] >= END_SLACK : hit;
+        double target = sign > 0 ? END_SLACK : 0.0;
+        int reach = val[j] + 2.0 * change >= target;
+        if (sign > 0 && !reach) { /* joint by joint (the smallest margin has kinks) */
+            int joints = 1;
+            for (int i = 0; i < 4; i++) {
+                double m0 = mgs[jl][i], m1 = mgs[j][i], m2 = mgs[jr][i];
+                double rise = dmax(fabs(m1 - m0), fabs(m2 - m1));
+                if (isnan(m0) || isnan(m1) || isnan(m2) || !(dmax(dmax(m0, m1), m2) + 2.0 * rise >= target))
+                    joints = 0;
+            }
+            reach = joints;
+        }
+        if (done || !reach || !(b - a > BRACKET_TOL)) break;
         double na = pts[jl], nb = pts[jr];
         a = na;
         b = nb;
@@ -502,7 +543,8 @@ static int section_search(const Pose *P, double a, double b, int s, double sign,
     return 1;
 }
 
-/* intervals._hidden_windows: cells where feasibility may differ from both ends (see there) */
+/* intervals._hidden_windows: cells where feasibility may differ from both ends (see there; the
+ * margins plus LIMIT_TOL, ≥ 0 where a joint counts as within its limits) */
 static int hidden_windows(const Pose *P, const Grid *g, Vec *hits) {
     int M = g->n;
     if (M < 2) return 1;
@@ -522,8 +564,8 @@ static int hidden_windows(const Pose *P, const Grid *g, Vec *hits) {
                 if (!(p0->base && p1->base)) continue;
                 int feas0 = 1, feas1 = 1;
                 for (int k = 0; k < 4; k++) {
-                    feas0 &= !(p0->mg[k] < 0.0);
-                    feas1 &= !(p1->mg[k] < 0.0);
+                    feas0 &= !(p0->mg[k] + LIMIT_TOL < 0.0);
+                    feas1 &= !(p1->mg[k] + LIMIT_TOL < 0.0);
                 }
                 if (pass == 0 ? (feas0 || feas1) : !(feas0 && feas1)) continue;
                 int cl = c > 0 ? c - 1 : 0, cr = c + 2 < M ? c + 1 : c;
@@ -532,9 +574,9 @@ static int hidden_windows(const Pose *P, const Grid *g, Vec *hits) {
                     /* S: the largest change of margin k over the cell and its two neighbours */
                     double S = dmax(dmax(d[cl][k], d[c][k]), d[cr][k]);
                     if (pass == 0) {
-                        int viol = p0->mg[k] < 0.0 || p1->mg[k] < 0.0;
-                        if (viol && !(dmax(p0->mg[k], p1->mg[k]) + 2.0 * S >= 0.0)) search = 0;
-                    } else if (dmin(p0->mg[k], p1->mg[k]) - 2.0 * S <= 0.0) {
+                        double m0 = p0->mg[k] + LIMIT_TOL, m1 = p1->mg[k] + LIMIT_TOL;
+                        if ((m0 < 0.0 || m1 < 0.0) && !(dmax(m0, m1) + 2.0 * S >= 0.0)) search = 0;
+                    } else if (dmin(p0->mg[k], p1->mg[k]) + LIMIT_TOL - 2.0 * S <= 0.0) {
                         search = 1;
                     }
                 }
@@ -688,10 +730,10 @@ static void scan_free(Scan *sc) {
     sc->iv[0] = sc->iv[1] = NULL;
 }
 
-static int run_scan(const Pose *P, const double *window, int n_scan, Scan *sc) {
+static int run_scan(const Pose *P, const double *window, int n_scan, const double *known, Scan *sc) {
     memset(sc, 0, sizeof(*sc));
     Vec hits = {0, 0, NULL};
-    int okay = build_grid(P, window, n_scan, &sc->g) && subdivide(P, &sc->g) && hidden_windows(P, &sc->g, &hits) &&
+    int okay = build_grid(P, window, n_scan, known, &sc->g) && subdivide(P, &sc->g) && hidden_windows(P, &sc->g, &hits) &&
                grid_insert(P, &sc->g, &hits);
     free(hits.v);
     if (!okay) return 0;
@@ -1000,7 +1042,7 @@ int armar_nearest(const double *T, const double *arm, const double *qr, const do
         int n1 = solve_at(&P, qr[0] - dd, sols);
         ns = n1 + solve_at(&P, qr[0] + dd, sols + n1);
     }
-    double window[2];
+    double window[2], known = ns ? sols[0][0] : 0.0; /* a feasible θ1: on the grid */
     int use_window = 0;
     if (ns && wt[0] > 0) {
         double bound = INFINITY;
@@ -1015,13 +1057,13 @@ int armar_nearest(const double *T, const double *arm, const double *qr, const do
         use_window = 1;
     }
     Scan sc;
-    if (!run_scan(&P, use_window ? window : NULL, n_scan, &sc)) {
+    if (!run_scan(&P, use_window ? window : NULL, n_scan, ns ? &known : NULL, &sc)) {
         scan_free(&sc);
         return -1;
     }
     if (use_window && !sc.niv[0] && !sc.niv[1]) {
         scan_free(&sc);
-        if (!run_scan(&P, NULL, n_scan, &sc)) {
+        if (!run_scan(&P, NULL, n_scan, ns ? &known : NULL, &sc)) {
             scan_free(&sc);
             return -1;
         }
@@ -1040,7 +1082,7 @@ int armar_scan(const double *T, const double *arm, const double *window, int n_s
     Pose P;
     make_pose(T, arm, &P);
     Scan sc;
-    if (!run_scan(&P, window, n_scan, &sc)) {
+    if (!run_scan(&P, window, n_scan, NULL, &sc)) {
         scan_free(&sc);
         return -1;
     }
