@@ -1,0 +1,335 @@
+"""The closed forms next to their joint limits: ARMAR (θ1), SRS (ψ) and NearIK (the rtb-data iiwa).
+
+For a configuration q with two or three joints within 0 … 1e-3 of a limit (1e-12, 1e-10, …;
+the others at least 1 % of their range inside) and T = fk(q), q is a solution of T within the
+limits, so
+
+- its own redundancy parameter (ARMAR's θ1 = q[0], SRS's arm angle ψ of q on q's branch) lies
+  in ``intervals(T)``;
+- ``nearest(T, q)`` is q (to the closed form's accuracy at q);
+- for q_ref = q + noise clipped to the limits, ``nearest(T, q_ref)`` is no farther from q_ref
+  than q, nor than any solution of a dense, independent scan of the parameter
+  (``solve_batch`` at evenly spaced values, each a verified solution of T).
+
+The default run draws a few examples per solver; ``-m slow`` many more.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import rtb_urdf
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import planner as pl
+from planner.ik import analytic
+from planner.ik.srs import SrsIK
+
+IIWA = "xacro/kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf"
+GAPS = (0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-3)  # rad from the limit
+FAST = settings(
+    max_examples=10,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+SLOW = settings(
+    max_examples=300,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+
+
+@st.composite
+def at_limits(draw, scales=(0.0, 0.01, 0.3), free=()):
+    """Draw (u, edge, gap, noise): positions in the ranges, which joints sit next to which limit.
+
+    u ∈ [0.01, 0.99]⁷ the position of each joint in its range (1 % inside); edge[j] ∈ {−1, 0, +1}
+    puts joint j gap[j] ∈ GAPS from its lower (−1) or upper (+1) limit: two or three joints
+    (never those in ``free``); noise (7,) [rad] the offset of q_ref at one of ``scales``.
+    """
+    u = np.array(draw(st.lists(st.floats(0.01, 0.99), min_size=7, max_size=7)))
+    edge = np.zeros(7, dtype=int)
+    some = st.sampled_from([j for j in range(7) if j not in free])
+    for j in draw(st.lists(some, min_size=2, max_size=3, unique=True)):
+        edge[j] = draw(st.sampled_from([-1, 1]))
+    gap = np.array(draw(st.lists(st.sampled_from(GAPS), min_size=7, max_size=7)))
+    scale = draw(st.sampled_from(scales))
+    noise = scale * np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=7, max_size=7)))
+    return u, edge, gap, noise
+
+
+def configuration(arm, u, edge, gap) -> np.ndarray:
+    """Return q: joint j at fraction u_j of its range, or gap_j inside its lower / upper limit."""
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    q = lo + u * (hi - lo)
+    q = np.where(edge < 0, lo + gap, q)
+    return np.where(edge > 0, hi - gap, q)
+
+
+def scan_min(ik, T, q_ref, lo: float, hi: float, n: int) -> float:
+    """Return min |x − q_ref| over the verified solutions x at n evenly spaced parameter values."""
+    q, ok = ik.solve_batch(np.repeat(T[None], n, axis=0), np.linspace(lo, hi, n))
+    return float(np.linalg.norm(q[ok] - q_ref, axis=1).min()) if ok.any() else math.inf
+
+
+def in_intervals(t: float, ivs, slack: float = 1e-12) -> bool:
+    """Say whether t lies in one of the intervals [(lo, hi), ...] (to ``slack`` rad: their ends' accuracy)."""
+    return any(lo - slack <= t <= hi + slack for lo, hi in ivs)
+
+
+def check_nearest(arm, ik, T, q, noise, lo: float, hi: float, n: int, tol: float) -> None:
+    """nearest(T, q) is q, and nearest(T, q_ref) beats q and the dense scan (all to ``tol`` rad)."""
+    s = ik.nearest(T, q)
+    assert np.linalg.norm(s - q) <= tol, (q.tolist(), s.tolist())
+    q_ref = np.clip(q + noise, arm.lower, arm.upper)
+    s = ik.nearest(T, q_ref)
+    F = arm.fk(s)
+    assert np.abs(F[:3, 3] - T[:3, 3]).max() < 1e-9 and np.abs(F[:3, :3] - T[:3, :3]).max() < 1e-9
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper)
+    d = float(np.linalg.norm(s - q_ref))
+    assert d <= float(np.linalg.norm(q - q_ref)) + tol, (q.tolist(), q_ref.tolist())
+    assert d <= scan_min(ik, T, q_ref, lo, hi, n) + tol, (q.tolist(), q_ref.tolist())
+
+
+# -- ARMAR: θ1 --------------------------------------------------------------------------------------
+def armar_tol(q) -> float:
+    """Return 1e-9 + 2.5e-14 / sin²θ4 [rad], and 1e-9 at the stretched arm (θ4 = 0, a family).
+
+    θ3 and θ5 are computed to ~5e-15 / sin²θ4 only (4.6e-9 at θ4 = 1e-3, their sum, the pose,
+    exact) and accepted up to 64 ε / sin²θ4 = 1.4e-14 / sin²θ4 outside their limits (the
+    solver's conditioned_tol): an answer can lie √2 times that from q along θ3 − θ5.
+    """
+    return 1e-9 + (0.0 if q[3] == 0.0 else 2.5e-14 / math.sin(q[3]) ** 2)
+
+
+def armar_check(arm, ik, case) -> None:
+    u, edge, gap, noise = case
+    q = configuration(arm, u, edge, gap)
+    # θ4's lower limit 0 is the stretched arm: exactly there (a family of its own) or ≥ 1e-3 from
+    # it. Nearer, θ3 and θ5 are computed to ~4 ε / θ4² only and the feasible θ1 around q can be
+    # ~1e-10 rad wide: with θ2 also at ±90° the seed's θ1 can then be missed by intervals()
+    # (an open case, docs/closed_forms.md "Next to the joint limits"); nearest still finds it
+    if 0.0 < q[3] < 1e-3:
+        q[3] = 1e-3
+    T = arm.fk(q)
+    if q[3] == 0.0:  # the stretched arm: θ1 = ψ only, θ3 + θ5 a family (both branches coincide)
+        assert in_intervals(q[0], ik.intervals(T)), q.tolist()
+    else:  # q's own branch (σ = +1: 0, −1: 1) has q at q's θ1, and its intervals hold that θ1
+        Q, ok = ik.solve_batch(T[None], [q[0]])
+        own = [s for s in (0, 1) if ok[0, s] and np.abs(Q[0, s] - q).max() < 1e-6]
+        assert own, (q.tolist(), Q[0].tolist())
+        assert any(in_intervals(q[0], ik.intervals(T, branch=1 - 2 * s)) for s in own), q.tolist()
+    check_nearest(arm, ik, T, q, noise, arm.lower[0], arm.upper[0], 2001, armar_tol(q))
+
+
+@FAST
+@given(case=at_limits())
+def test_armar_at_several_limits(arm, ik, case):
+    armar_check(arm, ik, case)
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=at_limits())
+def test_armar_at_several_limits_many(arm, ik, case):
+    armar_check(arm, ik, case)
+
+
+def armar_corner(arm, name: str) -> np.ndarray:
+    """Return one of the configurations with five or six joints on (or next to) their limits."""
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    return {
+        # the strict xfail of test_ik_nearest_global until issue 18: θ5 computed −9.5e-10
+        "stretched": np.array([lo[0], lo[1], 0.174532925, 1e-3, 0.0, lo[5], lo[6]]),
+        # θ5 computed 4.6e-9 below 0 at θ1 = its limit (beyond 16 ε / sin²θ4, within 64 ε)
+        "six_near_stretched": np.array([lo[0], lo[1], lo[2] + 0.6875 * (hi[2] - lo[2]), 1e-3, 1e-12,
+                                        lo[5] + 1e-4, lo[6] + 1e-12]),
+        # a feasible window of 1e-10 rad next to a θ2 event; θ6 computed −1e-15 outside its
+        # limit counted as a violation, so the window search skipped the cell
+        "six": np.array([lo[0] + 1e-8, lo[1], hi[2] - 1e-10, 0.0625 * hi[3], 0.0, lo[5], lo[6]]),
+        # θ7 rises (0.5) and θ5 falls (−356) through their limits 2.8e-11 apart: the smallest
+        # margin's kink, which its own change did not bound
+        "kink": np.array([lo[0] + 1e-6, lo[1], hi[2] - 1e-8, 1e-3, 0.0, lo[5], lo[6]]),
+    }[name]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["stretched", "six_near_stretched", "six", "kink"])
+def test_armar_corners_compiled_and_python(arm, ik, name):
+    """The C search and the Python reference both hold the seed's θ1 and give the seed back."""
+    q = armar_corner(arm, name)
+    T = arm.fk(q)
+    for solver in (ik, pl.ik.ArmarIK(arm, compiled=False)):
+        assert in_intervals(q[0], solver.intervals(T)), (solver.compiled, solver.intervals(T))
+        assert np.linalg.norm(solver.nearest(T, q) - q) <= armar_tol(q)
+
+
+@pytest.mark.xfail(strict=True, reason="open: intervals miss the seed's θ1 by 3e-11 (θ4 = 1e-4, θ2 = 90°)")
+def test_armar_open_shoulder_vertical_near_stretched(arm, ik):
+    """θ2 on its upper limit 90°, θ3, θ5, θ6 on their lower and θ7 on its upper limit, θ4 = 1e-4.
+
+    The feasible θ1 around q is ~1e-10 wide; intervals() finds [3.3e-11, 6.7e-11] (nearest,
+    which puts its probe θ1 on the grid, returns q).
+    """
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    q = np.array([0.0, hi[1], lo[2], 1e-4, 0.0, lo[5], hi[6]])
+    assert in_intervals(q[0], ik.intervals(arm.fk(q)))
+
+
+# -- SRS (the nominal iiwa 14): ψ ------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def srs_case():
+    arm = pl.robots.iiwa14()
+    return arm, SrsIK(arm)
+
+
+def srs_check(arm, ik, case) -> None:
+    u, edge, gap, noise = case
+    q = configuration(arm, u, edge, gap)
+    T = arm.fk(q)
+    psi, b = ik.arm_angle(q)
+    assert in_intervals(psi, ik.intervals(T, branch=b)), (q.tolist(), psi, ik.intervals(T, branch=b))
+    check_nearest(arm, ik, T, q, noise, -math.pi, math.pi, 2001, 1e-9)
+
+
+@FAST
+@given(case=at_limits())
+def test_srs_at_several_limits(srs_case, case):
+    srs_check(*srs_case, case)
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=at_limits())
+def test_srs_at_several_limits_many(srs_case, case):
+    srs_check(*srs_case, case)
+
+
+def test_srs_interval_ends_are_within_the_limits(srs_case):
+    """Every interval end's solution is within LIMIT_TOL (the cells are cut beyond the limits).
+
+    θ4, θ5 on their lower limits and θ2 1e-8 above its own: the interval used to end 3e-8 past
+    θ5's root, where θ5 was 1.8e-10 below its limit.
+    """
+    arm, ik = srs_case
+    u = np.array([0.5, 1e-5, 0.4375, 0.0, 0.0, 0.009765625, 0.5])
+    q = configuration(arm, u, np.array([0, -1, 0, -1, -1, 0, 0]), np.array([0, 1e-8, 0, 0, 0, 0, 0]))
+    T = arm.fk(q)
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    for b, ivs in enumerate(ik.branch_intervals(T)):
+        for end in (x for iv in ivs for x in iv):
+            Q, ok = ik.solve_batch(T[None], [end])
+            assert ok[0, b], (b, end)
+            assert np.all(Q[0, b] >= lo) and np.all(Q[0, b] <= hi)
+
+
+# -- NearIK (the rtb-data iiwa 14, 0.44 mm off SRS) -------------------------------------------------
+@pytest.fixture(scope="module")
+def near_case():
+    arm = pl.robots.from_urdf(rtb_urdf(IIWA), tip="tool0")
+    return arm, analytic(arm)
+
+
+def near_check(arm, ik, case) -> None:
+    u, edge, gap, noise = case
+    q = configuration(arm, u, edge, gap)
+    # θ2, θ6 kept ≥ 0.2 rad from 0 (aligned axes) and θ4 ≥ 0.3 (beyond the stretched elbow's
+    # band of planner/ik/near.py, 0.2 rad on this file), where NearIK at limits is open
+    # (NEAR_OPEN, test_near_open_singular_at_limits)
+    for j, least in ((1, 0.2), (3, 0.3), (5, 0.2)):
+        if abs(q[j]) < least:
+            q[j] = math.copysign(least, q[j] if q[j] != 0.0 else 1.0)
+    # 1e-8: NearIK's answer is the local descent's (planner/ik/polish.py) on the real arm, which
+    # stops within ~2e-9 of the constrained minimum with two joints held on limits
+    check_nearest(arm, ik, arm.fk(q), q, noise, -math.pi, math.pi, 361, 1e-8)
+
+
+# NearIK is not proved global (planner/ik/near.py): θ4 is never drawn at its limit. There the
+# ideal arm's θ4 (fixed by the pose) can lie beyond the limit by ~1e-3 while the real arm's
+# feasible set shrinks to a small region around q, which the seeds may not reach (NEAR_OPEN;
+# docs/closed_forms.md, "Next to the joint limits")
+NEAR_FAMILY = at_limits(free=(3,))
+NEAR_OPEN = {
+    # θ1, θ4, θ5 on their lower limits, θ7 on its upper one, θ6 −0.03 (axes 5 and 7 nearly
+    # aligned): 5.50 rad farther than q
+    "elbow_and_wrist_limits": (
+        [-2.9667999999, -1.8251067592137973, -2.230758392081472, -2.0941999999989998, -2.9667,
+         -0.029469419123714147, 3.054099],
+        [-2.9629695750418388, -1.8876190987380204, -2.186762991193279, -2.038045642174368,
+         -2.9202309784830787, 0.2114788447727335, 3.0541],
+    ),
+    # θ1 on its upper, θ2 on its lower limit, θ4 = 0.2 at the stretched elbow's band: 4.17 rad
+    # farther than q (0.01)
+    "band_and_two_limits": (
+        [2.9668, -2.0942, 0.0, 0.2, -2.2251000000000003, -1.8324249999999997, 0.0],
+        [2.9668, -2.0942, 0.0, 0.2, -2.2251000000000003, -1.8224249999999997, 0.0],
+    ),
+}  # fmt: skip
+
+
+@settings(FAST, max_examples=5)
+@given(case=NEAR_FAMILY)
+def test_near_at_several_limits(near_case, case):
+    near_check(*near_case, case)
+
+
+# open at 300 examples (strict: a pass is to be promoted): with three joints on limits the local
+# descent stops 1.2e-7 short of the constrained minimum, beyond the 1e-8 of near_check
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="open: NearIK's descent with three limits active misses by ~1e-7")
+@SLOW
+@given(case=NEAR_FAMILY)
+def test_near_at_several_limits_many(near_case, case):
+    near_check(*near_case, case)
+
+
+@pytest.mark.xfail(strict=True, reason="open: see NEAR_OPEN")
+@pytest.mark.parametrize("name", sorted(NEAR_OPEN))
+def test_near_open_cases(near_case, name):
+    arm, ik = near_case
+    q, q_ref = (np.array(x) for x in NEAR_OPEN[name])
+    assert np.linalg.norm(ik.nearest(arm.fk(q), q_ref) - q_ref) <= np.linalg.norm(q - q_ref) + 1e-9
+
+
+def near_singular_corner(arm, edge) -> np.ndarray:
+    """Return q with θ2 = θ4 = θ6 = 0 (stretched, both triples aligned), the joints in edge on limits."""
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    edge = np.array(edge)
+    q = 0.5 * (lo + hi)
+    q[2] = lo[2] + 0.25 * (hi[2] - lo[2]) if edge[4] else q[2]
+    return np.where(edge < 0, lo, np.where(edge > 0, hi, q))
+
+
+@pytest.mark.xfail(strict=True, reason="open: NearIK at the triply singular configuration on limits")
+def test_near_open_singular_at_limits(near_case):
+    """θ2 = θ4 = θ6 = 0 with θ1, θ5 on their lower limits: nearest answers 3.48 from q_ref (q: 0.01)."""
+    arm, ik = near_case
+    q = near_singular_corner(arm, [-1, 0, 0, 0, -1, 0, 0])
+    q_ref = q + np.array([0, 0, 0, 0, 0, 0, 0.01])
+    assert np.linalg.norm(ik.nearest(arm.fk(q), q_ref) - q_ref) <= 0.01 + 1e-9
+
+
+@pytest.mark.xfail(
+    strict=True, raises=pl.errors.SolverError, reason="open: the numeric fallback fails to polish"
+)
+def test_near_open_singular_at_limits_raises(near_case):
+    """θ2 = θ4 = θ6 = 0 with θ1 on its lower and θ3 on its upper limit: SolverError (on main too)."""
+    arm, ik = near_case
+    q = near_singular_corner(arm, [-1, 0, 1, 0, 0, 0, 0])
+    ik.nearest(arm.fk(q), q + np.array([0, 0, 0, 0, 0, 0, 0.01]))
+
+
+def test_near_seeds_from_the_widened_ideal_arm(near_case):
+    """The seed's θ4, 2e-4 inside its limit, needs 2.0968 > 2.0942 on the ideal arm (none there).
+
+    The ideal arm with widened ranges seeds the polish: nearest(T, q) is q.
+    """
+    arm, ik = near_case
+    q = np.array([-2.9660817787349067, -0.42521289023967435, -2.96630099069201, 2.0940011741996343,
+                  2.5485495178504616, -1.2580068259542343, 3.0535384132959247])  # fmt: skip
+    T = arm.fk(q)
+    with pytest.raises(pl.errors.Unreachable):
+        ik.ideal.nearest(T, q)
+    assert np.linalg.norm(ik.nearest(T, q) - q) <= 1e-9
