@@ -303,7 +303,7 @@ def test_near_far_reference_next_to_the_elbow_limit(near_case):
 
 
 # NearIK is not proved global (planner/ik/near.py): held to q and the scan for q_ref within
-# 0.3 rad per joint; a far q_ref (2 rad) still loses to q near the limits (the open case above)
+# 0.3 rad per joint; a far q_ref (2 rad) can still lose to q near the limits (test_ik_near_limits NEAR_OPEN)
 NEAR_SCALES = (0.01, 0.05, 0.3)
 
 
