@@ -17,6 +17,7 @@ q0 + Δq (10s³ − 15s⁴ + 6s⁵), of cost 720 ‖Δq‖² / T⁵ (Flash & Hog
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -46,8 +47,9 @@ from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, Planne
 from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
-from planner.trajopt.nlp import hand_nlp, interval_excess, velocity_excess
+from planner.trajopt.nlp import HandNLP, hand_nlp, interval_excess, velocity_excess
 from planner.trajopt.qp import qp_solvers, solve_joint_qp
+from planner.trajopt.reduced import ReducedCost, reduced_nlp
 from planner.trajopt.transcription import (
     LIMIT_MARGIN,
     RATE_MARGIN,
@@ -518,7 +520,11 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     if pb.solver == "ipopt" and pb.seed is None:
         guess = _joint_guess(pb, q_end if end is None else end)
         if guess is not None:
-            previous["guess"], s0 = guess
+            previous["guess"], s0, configurations = guess
+            if pb.cost == "joint" and any(v.hand_kind for v in pb.via):
+                start = np.column_stack([*configurations, q_end if end is None else end])
+                with contextlib.suppress(_NotReduced, PlannerError):  # then the whole NLP
+                    return _solve_reduced(pb, kind, end, start, s0, free, info)
 
     def solve_at(s):
         key = np.asarray(s, dtype=float).tobytes()
@@ -552,6 +558,63 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     return x, mult, record, f, s
 
 
+class _NotReduced(Exception):
+    """The reduced problem does not give the optimum here (a bound binds, or A is degenerate)."""
+
+
+def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
+    """Solve the joint cost through hand via points on the via configurations: (x, λ_x, record, f, s).
+
+    :mod:`planner.trajopt.reduced`: at each via time s (the nested search of
+    :func:`planner.trajopt.via.search` for free times, from ``s0``), the small NLP over
+    Z = [z_1 … z_m, z_e] (from ``start`` (n, m + 1), then from the last solve), with the
+    reduced cost's gradient in s at fixed Z as ∂V/∂s (envelope theorem over Z too: the small
+    NLP's rows do not depend on s); then the joint QP through the configurations at the
+    final times. Raises :class:`_NotReduced` when M is degenerate, a configuration leaves
+    the joint limits, an inequality of the QP binds (a joint off its KKT fast path) or the
+    QP's cost differs from the reduced one by more than 1e-9 (relative): the pair is then
+    not the whole NLP's optimum.
+    """
+    arm, layout = pb.arm, pb.layout
+    nlp, build = reduced_nlp(arm, tuple(v.signature() for v in pb.via), kind)
+    end_target = HandNLP.parameters(0.0, None if kind == "q" else pb.target)
+    stops = [v.stop for v in pb.via]
+    state: dict = {"Z": start, "lam": None}
+    seen: dict[bytes, tuple] = {}
+
+    def reduced_at(s):
+        key = np.asarray(s, dtype=float).tobytes()
+        if key not in seen:
+            reduced = ReducedCost(layout, stops, s)
+            if reduced.M is None:
+                raise _NotReduced
+            Z, lam, rec = nlp.solve(
+                reduced.M, pb.q0, pb.via, end_target, state["Z"], q_goal=end, multipliers=state["lam"]
+            )
+            state.update(Z=Z, lam=lam)
+            Y = np.vstack([pb.q0, Z.T])
+            seen[key] = (Z, reduced.value(Y), reduced.gradient(Y), rec)
+        return seen[key]
+
+    # the times to 1e-9 (normalized): the cost is stationary there, its error O(1e-18)
+    s, solves = search(lambda s: reduced_at(s)[1:3], s0, free, xtol=1e-9) if free.any() else (s0, 1)
+    Z, f_reduced, _, _ = reduced_at(s)
+    if not all(arm.within_limits(z, tol=0.0) for z in Z.T):
+        raise _NotReduced
+    via = tuple(Via.joint(z, t=v.t, stop=v.stop) for z, v in zip(Z[:, :-1].T, pb.via, strict=True))
+    joint = replace(pb, via=via, q_goal=Z[:, -1], target=None, kind="q", solver="qp")
+    lb, ub = bounds(layout, arm, pb.q0, Z[:, -1], pb.duration, pb.v_max, pb.a_max, pb.j_max)
+    x, mult, record, f = _solve_qp(joint, lb, ub, bezier_bounds(layout, arm, pb.q0, Z[:, -1]), s)
+    if record["kkt_joints"] != arm.n or abs(f - f_reduced) > 1e-9 * max(f, 1.0):
+        raise _NotReduced
+    spent = [out[3] for out in seen.values()]
+    record.update(solver="ipopt", status=spent[-1]["status"], build_time=build)
+    record["solve_time"] += sum(r["solve_time"] for r in spent)
+    record["iterations"] = sum(r["iterations"] for r in spent)
+    info["via_solves"] = solves
+    return x, mult, record, f, s
+
+
 def _rate_free_times(pb: _Problem, end, hull) -> np.ndarray:
     """Return the normalized via times of the joint-cost QP's optimum without rate bounds.
 
@@ -565,12 +628,13 @@ def _rate_free_times(pb: _Problem, end, hull) -> np.ndarray:
 
 
 def _joint_guess(pb: _Problem, q_end):
-    """Return (normalized variables, via times) of the joint-cost QP through the via points, or None.
+    """Return (normalized variables, via times, configurations) of the joint-cost QP through the via points.
 
     The guess of an IPOPT solve through via points: a hand via point replaced by a
     configuration reaching it (numeric IK from the previous via point's, from q0 first), the
-    same bounds and free times, the end fixed at ``q_end``; None when an IK or the QP fails
-    (IPOPT then starts from the quintic to q_end and the spread times).
+    same bounds and free times, the end fixed at ``q_end``; the configurations those via
+    points were given (n,) each. None when an IK or the QP fails (IPOPT then starts from the
+    quintic to q_end and the spread times).
     """
     from planner.ik import solve_numeric
 
@@ -589,7 +653,7 @@ def _joint_guess(pb: _Problem, q_end):
         x, _, _, _, s = _solve_through(joint, "q", q_end, q_end, (lb, ub), hull, None, {})
     except PlannerError:
         return None
-    return x, s
+    return x, s, [v.value for v in vias]
 
 
 def _via_report(pb: _Problem, sol: Solution, s, solver: str) -> list[dict]:

@@ -1,0 +1,358 @@
+"""The joint cost through hand via points, reduced onto the configurations at the via points.
+
+With the joint cost, a motion through the configurations z_1 … z_m at the normalized times
+s_1 < … < s_m, at rest at both ends and ending at z_e, has its smallest normalized cost where
+no inequality binds in closed form. Per joint j the jerks u_j (K − 1,) minimize h_s ‖u_j‖²
+subject to the equality rows A u_j = c_j of the propagation from rest
+(:func:`planner.trajopt.qp.propagation`): the end q(1) − q0 = z_e − q0, q'(1) = q''(1) = 0,
+and per via point q(s_v) − q0 = z_v − q0 (and q'(s_v) = q''(s_v) = 0 at a stop), so
+
+    u_j = Aᵀ (A Aᵀ)⁻¹ c_j,     c_j = S y_j,     y_j = (q0_j, z_1j, …, z_mj, z_ej)
+
+and the cost is the quadratic form
+
+    V(Z) = Σ_j y_jᵀ M y_j,     M = h_s Sᵀ (A Aᵀ)⁻¹ S      ((m + 2) × (m + 2), :class:`ReducedCost`).
+
+The hand rows of a via point (:mod:`planner.trajopt.nlp`) and of a hand target involve z_v and
+z_e only, so the motion's problem is the small NLP
+
+    minimize_Z  tr(Yᵀ M Y)    (Y = [q0, z_1, …, z_m, z_e]ᵀ)
+    subject to  the hand rows of every hand via point on its z_v, the target rows on z_e,
+                |z_v − q_v| ≤ tol for a configuration via point (z_e = q_goal for a fixed end)
+
+of (m + 1) n variables, solved by IPOPT (:class:`ReducedNLP`; M, q0 and the targets are
+parameters, so one solver serves every time). Passing its Z to the joint QP as configuration
+via points gives the transcription's variables; when every joint of that QP is on its KKT fast
+path (no inequality row binds: :func:`planner.trajopt.qp.solve_joint_qp`), the pair is a KKT
+point of the whole transcription NLP (the QP's conditions in x, the small NLP's in Z), which
+:func:`planner.trajopt.min_jerk` then returns; otherwise it solves the whole NLP.
+"""
+
+from __future__ import annotations
+
+import time
+import weakref
+
+import numpy as np
+
+from planner._silence import silenced
+from planner.errors import InfeasibleProblem, NotConverged
+from planner.trajopt.nlp import (
+    _INFEASIBLE,
+    _IPOPT,
+    _SUCCESS,
+    _TARGET_SIZE,
+    _nlpsol,
+    _terminal_function,
+    _via_hand_function,
+)
+from planner.trajopt.qp import propagation
+from planner.trajopt.transcription import Layout
+from planner.trajopt.via import locate, weights
+
+__all__ = ["ReducedCost", "ReducedNLP", "reduced_nlp"]
+
+
+class ReducedCost:
+    """The reduced cost V(Y) = Σ_j y_jᵀ M y_j at the normalized via times s, and its gradient in s.
+
+    ``stops`` (m,) whether each via point is a stop, ``s`` (m,) their normalized times (module
+    docstring). (A Aᵀ)⁻¹ through the QR factorization of (D A)ᵀ, D scaling every row of A to
+    unit norm (their scales differ by powers of h_s). ``M`` ((m + 2) × (m + 2)) is None when R
+    is singular to 1e-12 of its largest pivot (two via points on the same time, say).
+    """
+
+    def __init__(self, layout: Layout, stops, s):
+        Gq, Gv, Ga = propagation(layout.knots)
+        N, m = layout.intervals, len(s)
+        self.h, self.m = layout.h, m
+        rows, rates, S = [Gq[-1], Gv[-1], Ga[-1]], [np.zeros(N)] * 3, [np.zeros(m + 2) for _ in range(3)]
+        S[0][0], S[0][-1] = -1.0, 1.0
+        owner = [-1, -1, -1]
+        for i, (stop, si) in enumerate(zip(stops, s, strict=True)):
+            k, tau = locate(float(si), N)
+            e = np.zeros(N)
+            e[k] = 1.0
+            for order in (0, 1, 2) if stop else (0,):
+                for out, r in ((rows, order), (rates, order + 1)):
+                    w = weights(tau, r)
+                    out.append(w[0] * Gq[k] + w[1] * Gv[k] + w[2] * Ga[k] + w[3] * e)
+                row = np.zeros(m + 2)
+                if order == 0:
+                    row[0], row[i + 1] = -1.0, 1.0
+                S.append(row)
+                owner.append(i)
+        self.A, self.rates, self.S, self.owner = np.array(rows), np.array(rates), np.array(S), np.array(owner)
+        self.d = 1.0 / np.linalg.norm(self.A, axis=1)
+        _, self.R = np.linalg.qr((self.A * self.d[:, None]).T)
+        pivots = np.abs(np.diag(self.R))
+        self.M = self.B = None
+        if pivots.min() > 1e-12 * pivots.max():
+            self.B = np.linalg.solve(self.R.T, self.S * self.d[:, None])  # R⁻ᵀ D S: M = h Bᵀ B
+            self.M = self.h * (self.B.T @ self.B)
+
+    def value(self, Y: np.ndarray) -> float:
+        """Return V = h_s ‖B Y‖²_F at Y ((m + 2, n) as in :meth:`gradient`), B = R⁻ᵀ D S.
+
+        The same as Σ_j y_jᵀ M y_j without its cancellation (M has the null vector 1: a
+        common shift of q0 and every z changes nothing).
+        """
+        assert self.B is not None  # callers check M first
+        return float(self.h * np.sum((self.B @ Y) ** 2))
+
+    def gradient(self, Y: np.ndarray) -> np.ndarray:
+        """Return ∂V/∂s (m,) at Y ((m + 2, n): q0, z_1 … z_m, z_e as rows), the configurations held.
+
+        With w_j = (A Aᵀ)⁻¹ S y_j and the optimal jerks u_j = Aᵀ w_j, ∂V/∂s_v =
+        −2 h_s Σ_j Σ_r w_jr (∂a_r/∂s) u_j over the rows r of via point v, ∂a_r/∂s u_j the next
+        derivative of joint j's cubic at s_v (the QP's envelope gradient with its multipliers
+        −2 h_s w, :func:`planner.trajopt.min_jerk`).
+        """
+        C = self.S @ Y
+        W = self.d[:, None] * np.linalg.solve(self.R, np.linalg.solve(self.R.T, self.d[:, None] * C))
+        D = self.rates @ (self.A.T @ W)
+        terms = -2.0 * self.h * np.sum(W * D, axis=1)
+        return np.array([terms[self.owner == i].sum() for i in range(self.m)])
+
+
+def _targets(vias) -> np.ndarray:
+    """Return the hand via points' target parameters in order: position (3), or position and vec(R) (12)."""
+    out = []
+    for v in vias:
+        if v.kind == "position":
+            out.append(v.value)
+        elif v.kind == "pose":
+            out.append(np.r_[v.value[:3, 3], v.value[:3, :3].ravel(order="F")])
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+class ReducedNLP:
+    """IPOPT on the reduced problem of one arm, via signatures and terminal kind (module docstring).
+
+    Variables Z = [z_1, …, z_m, z_e] (n (m + 1), column-major); parameters [vec(M), q0,
+    the hand targets (:func:`_targets`), the end target's 13 of
+    :meth:`planner.trajopt.nlp.HandNLP.parameters`].
+    """
+
+    def __init__(self, arm, signatures: tuple, terminal: str):
+        import casadi as ca
+
+        n, m = arm.n, len(signatures)
+        self.n, self.m, self.signatures, self.terminal = n, m, signatures, terminal
+        Z = ca.SX.sym("Z", n, m + 1)
+        M = ca.SX.sym("M", m + 2, m + 2)
+        q0 = ca.SX.sym("q0", n)
+        pv = ca.SX.sym("pv", sum(_TARGET_SIZE[sig[0]] for sig in signatures))
+        pe = ca.SX.sym("pe", 13)
+        Y = ca.horzcat(q0, Z)
+        f = ca.sum1(ca.sum2(Y * ca.mtimes(Y, M)))  # tr(Y M Yᵀ) = Σ_j y_jᵀ M y_j
+        g, self.lbg, self.ubg, self._tol = [], [], [], []
+        offset, row = 0, 0
+        for i, sig in enumerate(signatures):
+            if sig[0] == "q":
+                continue
+            fn, _, lo, hi = _via_hand_function(arm, sig)
+            size = _TARGET_SIZE[sig[0]]
+            g.append(fn(Z[:, i], pv[offset : offset + size]))
+            offset += size
+            self.lbg += [-np.inf if v is None else v for v in lo]
+            self.ubg += [np.inf if v is None else v for v in hi]
+            self._tol += [
+                (i, row + r, lo[r] is None) for r in range(len(lo)) if lo[r] is None or hi[r] is None
+            ]
+            row += len(lo)
+        if terminal in ("position", "pose"):
+            end = _terminal_function(arm, terminal)
+            g.append(end(Z[:, m], pe))
+            size = end.size1_out(0)
+            self.lbg += [0.0] * size
+            self.ubg += [0.0] * 3 if terminal == "position" else [0.0] * 6 + [np.inf]
+        x, p, G = ca.vec(Z), ca.vertcat(ca.vec(M), q0, pv, pe), ca.vertcat(*g)
+        self.solver = _nlpsol({"x": x, "p": p, "f": f, "g": G}, dict(_IPOPT))
+        lam = ca.SX.sym("lam", G.numel())
+        lagrangian = f + ca.dot(lam, G)
+        H = ca.hessian(lagrangian, x)[0]
+        parts = [f, ca.gradient(f, x), G, ca.vec(ca.densify(ca.jacobian(G, x))), ca.vec(ca.densify(H))]
+        self.kkt = ca.Function("reduced_kkt", [x, p, lam], [ca.vertcat(*parts)])
+        # CasADi's buffer interface: the function reads and writes these arrays (no conversions)
+        self._args = [np.zeros(x.numel()), np.zeros(p.numel()), np.zeros(lam.numel())]
+        self._out = np.zeros(self.kkt.numel_out(0))
+        buffer, self._evaluate = self.kkt.buffer()
+        # (casadi.pyi wants a byte size too; the binding takes the buffer alone and reads its size)
+        for i, arg in enumerate(self._args):
+            buffer.set_arg(i, memoryview(arg))  # type: ignore[call-arg, arg-type]
+        buffer.set_res(0, memoryview(self._out))  # type: ignore[call-arg, arg-type]
+        self._buffer = buffer
+
+    def _derivatives(self, x, p, lam):
+        """Return f, ∇f (size,), g (rows,), J (rows, size), ∇²(f + λᵀg) (size, size) at x (one call)."""
+        size, rows = x.size, lam.size
+        for arg, value in zip(self._args, (x, p, lam), strict=True):
+            arg[:] = value
+        self._evaluate()
+        out = self._out.copy()
+        cuts = np.cumsum([1, size, rows, rows * size])
+        f, gf, g, J, H = np.split(out, cuts)
+        return f[0], gf, g, J.reshape(size, rows).T, H.reshape(size, size)
+
+    def newton(self, x, p, bounds, row_bounds, lam, *, max_iter: int = 15):
+        """Solve the reduced NLP by Newton's method on its KKT conditions: (x, λ_x, λ_g, iterations) or None.
+
+        From a previous solve's x and multipliers ``lam`` (rows,) (within a time search: a
+        nearby optimum). The rows with lbg = ubg and the variables with lb = ub (held there)
+        are its equality constraints; the others are left out and must hold strictly at the
+        end (else None: :meth:`solve` then runs IPOPT). Each step solves the KKT system
+        [H Jᵀ; J 0] of the Lagrangian f + λᵀg (exact Hessian, H + δI while the reduced Hessian
+        on the null space of J is not positive definite: towards a minimum), with a
+        backtracking line search on the residual ‖∇f + Jᵀλ‖² / s² + ‖c‖² (s = max(1, ‖∇f‖∞)).
+        Converged when ‖c‖∞ ≤ 1e-12 and ‖∇f + Jᵀλ‖∞ ≤ 1e-11 s on the free variables (the
+        gradient in the times at fixed Z is first-order in Z's error), or within 100 times that
+        where the line search stalls at rounding; None when that takes more than ``max_iter``
+        steps or a step fails.
+        """
+        lb, ub = bounds
+        lbg, ubg = row_bounds
+        fixed, eq = lb == ub, lbg == ubg
+        free = ~fixed
+        x = np.where(fixed, lb, np.asarray(x, dtype=float))
+        lam = np.where(eq, np.asarray(lam, dtype=float), 0.0)
+        n_free = int(free.sum())
+        if int(eq.sum()) > n_free:
+            return None
+
+        def residual(x, lam):
+            f, gf, g, J, H = self._derivatives(x, p, lam)
+            scale = max(1.0, float(np.max(np.abs(gf[free]), initial=0.0)))
+            grad, c = gf[free] + J[np.ix_(eq, free)].T @ lam[eq], g[eq] - lbg[eq]
+            return (grad, c, scale, g, J, H, gf), float(grad @ grad) / scale**2 + float(c @ c)
+
+        def converged(state, slack: float) -> bool:
+            grad, c, scale = state[:3]
+            return bool(
+                np.max(np.abs(c), initial=0.0) <= 1e-12 * slack
+                and np.max(np.abs(grad), initial=0.0) <= 1e-11 * slack * scale
+            )
+
+        state, r = residual(x, lam)
+        for iterations in range(max_iter + 1):
+            grad, c, scale, g, J, H, gf = state
+            if converged(state, 1.0):
+                break
+            if iterations == max_iter:
+                return None
+            step = self._kkt_step(H[np.ix_(free, free)], J[np.ix_(eq, free)], grad, c)
+            if step is None:
+                return None
+            alpha = 1.0
+            while True:
+                trial_x, trial_lam = x.copy(), lam.copy()
+                trial_x[free] += alpha * step[:n_free]
+                trial_lam[eq] += alpha * step[n_free:]
+                trial, r_trial = residual(trial_x, trial_lam)
+                if r_trial <= (1.0 - 1e-4 * alpha) * r:
+                    break
+                alpha *= 0.5
+                if alpha < 1e-6:
+                    break
+            if alpha < 1e-6:
+                if converged(state, 100.0):
+                    break
+                return None
+            x, lam, state, r = trial_x, trial_lam, trial, r_trial
+        inside = np.all(x[free] > lb[free]) and np.all(x[free] < ub[free])
+        if not (inside and np.all(g[~eq] > lbg[~eq]) and np.all(g[~eq] < ubg[~eq])):
+            return None
+        lam_x = np.zeros(x.size)
+        lam_x[fixed] = -(gf + J.T @ lam)[fixed]
+        return x, lam_x, lam, iterations
+
+    @staticmethod
+    def _kkt_step(H, J, grad, c):
+        """Return the Newton step [dx; dλ] of the KKT system, or None when J is rank-deficient.
+
+        H + δI (δ from 0, growing) until the reduced Hessian Nᵀ (H + δI) N on the null space N
+        of J is positive definite: the step then heads for a minimum, not a saddle.
+        """
+        n_free, n_eq = H.shape[0], J.shape[0]
+        _, sigma, Vt = np.linalg.svd(J)
+        if n_eq and sigma[-1] <= 1e-10 * sigma[0]:
+            return None
+        N = Vt[n_eq:].T
+        lowest = float(np.min(np.linalg.eigvalsh(N.T @ H @ N), initial=np.inf))
+        scale = 1.0 + float(np.max(np.abs(H), initial=0.0))
+        delta = 0.0 if lowest > 1e-10 * scale else 1e-8 * scale - lowest
+        K = np.block([[H + delta * np.eye(n_free), J.T], [J, np.zeros((n_eq, n_eq))]])
+        return np.linalg.solve(K, -np.r_[grad, c])
+
+    def solve(self, M, q0, vias, end_target, Z0, *, q_goal=None, multipliers=None):
+        """Solve from Z0 (n, m + 1): returns (Z (n, m + 1), (λ_x, λ_g), record).
+
+        ``vias`` the :class:`~planner.trajopt.via.Via` points of the signatures (their
+        tolerances set the hand rows' bounds, a configuration's value ± tol its z bounds),
+        ``end_target`` the 13 end parameters, ``q_goal`` the fixed end (kind "q"),
+        ``multipliers`` a previous solve's (λ_x, λ_g) (IPOPT then starts from them too).
+        Raises :class:`InfeasibleProblem` or :class:`NotConverged` with IPOPT's status.
+        """
+        n, m = self.n, self.m
+        lb, ub = np.full((n, m + 1), -np.inf), np.full((n, m + 1), np.inf)
+        for i, v in enumerate(vias):
+            if v.kind == "q":
+                lb[:, i], ub[:, i] = v.value - v.tol, v.value + v.tol
+        if q_goal is not None:
+            lb[:, m] = ub[:, m] = q_goal
+        lbg, ubg = np.array(self.lbg, dtype=float), np.array(self.ubg, dtype=float)
+        for i, r, lower in self._tol:
+            if lower:
+                lbg[r] = 1.0 + 2.0 * np.cos(vias[i].rot_tol)
+            else:
+                ubg[r] = vias[i].tol ** 2
+        lb, ub = lb.ravel(order="F"), ub.ravel(order="F")
+        p = np.r_[np.ravel(M, order="F"), q0, _targets(vias), end_target]
+        args = dict(x0=np.clip(np.ravel(Z0, order="F"), lb, ub), p=p, lbx=lb, ubx=ub, lbg=lbg, ubg=ubg)
+        start = time.perf_counter()
+        # Newton from a previous solve's point and multipliers (within a time search); cold
+        # starts go to IPOPT, whose barrier globalization Newton's line search lacks
+        newton = (
+            None if multipliers is None else self.newton(args["x0"], p, (lb, ub), (lbg, ubg), multipliers[1])
+        )
+        if newton is not None:
+            x, lam_x, lam_g, iterations = newton
+            Z = x.reshape(m + 1, n).T
+            record = {"status": "newton", "iterations": iterations, "solve_time": time.perf_counter() - start}
+            return Z, (lam_x, lam_g), record
+        if multipliers is not None:
+            args.update(lam_x0=multipliers[0], lam_g0=multipliers[1])
+        with silenced():
+            res = self.solver(**args)
+        elapsed = time.perf_counter() - start
+        stats = self.solver.stats()
+        status = stats["return_status"]
+        if status in _INFEASIBLE:
+            raise InfeasibleProblem(
+                f"IPOPT found no via configurations ({status}): the via points and the target "
+                "cannot all be reached (at least near the guess)",
+                status=status,
+                solver="ipopt",
+            )
+        if status not in _SUCCESS:
+            raise NotConverged(
+                f"IPOPT did not solve the reduced via problem ({status})", status=status, solver="ipopt"
+            )
+        Z = np.asarray(res["x"]).ravel().reshape(m + 1, n).T
+        lam = (np.asarray(res["lam_x"]).ravel(), np.asarray(res["lam_g"]).ravel())
+        record = {"status": status, "iterations": int(stats["iter_count"]), "solve_time": elapsed}
+        return Z, lam, record
+
+
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def reduced_nlp(arm, signatures: tuple, terminal: str) -> tuple[ReducedNLP, float]:
+    """Return the cached :class:`ReducedNLP` of (arm, via signatures, terminal) and its build time [s] now."""
+    per_arm = _CACHE.setdefault(arm, {})
+    key = (tuple(tuple(sig) for sig in signatures), terminal)
+    if key in per_arm:
+        return per_arm[key], 0.0
+    start = time.perf_counter()
+    per_arm[key] = ReducedNLP(arm, key[0], terminal)
+    return per_arm[key], time.perf_counter() - start
