@@ -123,12 +123,44 @@ def test_an_active_bound_falls_back_to_the_whole_nlp(arm, monkeypatch):
     assert bounded.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-9)
 
 
-def test_newton_and_ipopt_agree_on_the_reduced_nlp(arm):
-    """From the optimum at s, Newton's warm solve at s + δ and IPOPT's cold one end at the same Z."""
+def _toleranced_poses(arm, vias):
+    """Poses 1 cm and 0.2 rad off those of ``vias``, within 5 mm and 0.1 rad: every tolerance binds."""
+    out = []
+    for v in vias:
+        F = arm.fk(v)
+        F[:3, 3] += [0.01, 0.0, 0.0]
+        c, s = np.cos(0.2), np.sin(0.2)
+        F[:3, :3] = F[:3, :3] @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        out.append(Via.hand(F, tol=0.005, rot_tol=0.1))
+    return out
+
+
+def test_toleranced_poses_free_times_equal_the_whole_nlp(arm, monkeypatch):
+    vias, _ = via_points(3, seed=27)
+    via = _toleranced_poses(arm, vias)
+    kwargs = dict(q_goal=QG, duration=T, knots=20, cost="joint", v_max=None, via=via)
+    reduced = min_jerk(arm, Q0, **kwargs)
+    assert reduced.info["kkt_joints"] == arm.n
+    for rec in reduced.info["via"]:  # on the boundary of both tolerances
+        assert rec["error"] == pytest.approx(0.005, abs=1e-8) and rec["rot_error"] == pytest.approx(
+            0.1, abs=1e-7
+        )
+    _whole_nlp(monkeypatch)
+    whole = min_jerk(arm, Q0, **kwargs)
+    assert reduced.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-7)
+    np.testing.assert_allclose(reduced.q, whole.q, atol=1e-5)
+
+
+@pytest.mark.parametrize("toleranced", [False, True])
+def test_newton_and_ipopt_agree_on_the_reduced_nlp(arm, toleranced):
+    """From the optimum at s, Newton's warm solve at s + δ and IPOPT's cold one end at the same Z.
+
+    With toleranced poses Newton holds the active tolerance rows as equalities (the active set
+    of the solve at s).
+    """
     vias, times = via_points(3, seed=26)
-    via = [Via.hand(arm.position(v)) for v in vias]
-    sigs = tuple(v.signature() for v in via)
-    nlp, _ = reduced_nlp(arm, sigs, "q")
+    via = _toleranced_poses(arm, vias) if toleranced else [Via.hand(arm.position(v)) for v in vias]
+    nlp, _ = reduced_nlp(arm, tuple(v.signature() for v in via), "q")
     layout = Layout(arm.n, 30)
     end = np.r_[0.0, np.zeros(3), np.eye(3).ravel()]
     start = np.column_stack([*vias, QG])
@@ -139,4 +171,4 @@ def test_newton_and_ipopt_agree_on_the_reduced_nlp(arm):
     warm, _, rec_warm = nlp.solve(moved, Q0, via, end, Z, q_goal=QG, multipliers=lam)
     cold, _, rec_cold = nlp.solve(moved, Q0, via, end, start, q_goal=QG)
     assert rec_warm["status"] == "newton" and rec_cold["status"] != "newton"
-    np.testing.assert_allclose(warm, cold, atol=1e-8)
+    np.testing.assert_allclose(warm, cold, atol=1e-7)

@@ -518,13 +518,24 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     seen: dict[bytes, tuple] = {}
     previous: dict = {}  # IPOPT: the guess, then each solve of the search warm-starts the next
     if pb.solver == "ipopt" and pb.seed is None:
-        guess = _joint_guess(pb, q_end if end is None else end)
+        q_last = q_end if end is None else end
+        configurations = _ik_configurations(pb)
+        hand = any(v.hand_kind for v in pb.via)
+        # the QP through the IK configurations: IPOPT's guess, and where a time search starts
+        # (its solves are cheap; the reduced search from the spread times took longer)
+        guess = _joint_guess(pb, q_last, configurations) if free.any() or not hand else None
+        s0 = s0 if guess is None else guess[1]
+        if configurations is not None and hand:
+            start = np.column_stack([*configurations, q_last])
+            with contextlib.suppress(_NotReduced, PlannerError):  # then the whole NLP
+                reduced = _solve_reduced(replace(pb, cost="joint"), kind, end, start, s0, free, info)
+                if pb.cost == "joint":
+                    return reduced
+                guess = reduced[0], reduced[4]  # the hand cost starts from the joint-cost optimum
+            if guess is None:
+                guess = _joint_guess(pb, q_last, configurations)
         if guess is not None:
-            previous["guess"], s0, configurations = guess
-            if pb.cost == "joint" and any(v.hand_kind for v in pb.via):
-                start = np.column_stack([*configurations, q_end if end is None else end])
-                with contextlib.suppress(_NotReduced, PlannerError):  # then the whole NLP
-                    return _solve_reduced(pb, kind, end, start, s0, free, info)
+            previous["guess"], s0 = guess
 
     def solve_at(s):
         key = np.asarray(s, dtype=float).tobytes()
@@ -627,33 +638,49 @@ def _rate_free_times(pb: _Problem, end, hull) -> np.ndarray:
     return _solve_through(free_pb, "q", end, end, (lb, ub), hull, None, {})[4]
 
 
-def _joint_guess(pb: _Problem, q_end):
-    """Return (normalized variables, via times, configurations) of the joint-cost QP through the via points.
+def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
+    """Return a configuration (n,) per via point: its own, or a numeric IK of a hand point.
 
-    The guess of an IPOPT solve through via points: a hand via point replaced by a
-    configuration reaching it (numeric IK from the previous via point's, from q0 first), the
-    same bounds and free times, the end fixed at ``q_end``; the configurations those via
-    points were given (n,) each. None when an IK or the QP fails (IPOPT then starts from the
-    quintic to q_end and the spread times).
+    The IK of a hand via point starts from the previous via point's configuration (q0 first);
+    None when an IK fails.
     """
     from planner.ik import solve_numeric
 
-    vias, q_seed = [], pb.q0
+    out, q_seed = [], pb.q0
     try:
         for v in pb.via:
-            q_v = (
+            q_seed = (
                 v.value if v.kind == "q" else np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
             )
-            vias.append(Via.joint(q_v, t=v.t, tol=v.tol if v.kind == "q" else 0.0, stop=v.stop))
-            q_seed = q_v
-        joint = replace(pb, cost="joint", solver="qp", q_goal=q_end, target=None, kind="q", via=tuple(vias))
-        layout, arm = pb.layout, pb.arm
-        lb, ub = bounds(layout, arm, pb.q0, q_end, pb.duration, pb.v_max, pb.a_max, pb.j_max)
-        hull = bezier_bounds(layout, arm, pb.q0, q_end)
+            out.append(q_seed)
+    except PlannerError:
+        return None
+    return out
+
+
+def _joint_guess(pb: _Problem, q_end, configurations):
+    """Return (normalized variables, via times) of the joint-cost QP through ``configurations``, or None.
+
+    The guess of an IPOPT solve through via points when the reduced problem declines: every
+    via point replaced by its configuration (:func:`_ik_configurations`), the same bounds and
+    free times, the end fixed at ``q_end``. None without configurations or when the QP fails
+    (IPOPT then starts from the quintic to q_end and the spread times).
+    """
+    if configurations is None:
+        return None
+    via = tuple(
+        Via.joint(q, t=v.t, tol=v.tol if v.kind == "q" else 0.0, stop=v.stop)
+        for q, v in zip(configurations, pb.via, strict=True)
+    )
+    joint = replace(pb, cost="joint", solver="qp", q_goal=q_end, target=None, kind="q", via=via)
+    layout, arm = pb.layout, pb.arm
+    lb, ub = bounds(layout, arm, pb.q0, q_end, pb.duration, pb.v_max, pb.a_max, pb.j_max)
+    hull = bezier_bounds(layout, arm, pb.q0, q_end)
+    try:
         x, _, _, _, s = _solve_through(joint, "q", q_end, q_end, (lb, ub), hull, None, {})
     except PlannerError:
         return None
-    return x, s, [v.value for v in vias]
+    return x, s
 
 
 def _via_report(pb: _Problem, sol: Solution, s, solver: str) -> list[dict]:

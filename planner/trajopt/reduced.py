@@ -42,6 +42,7 @@ from planner.trajopt.nlp import (
     _IPOPT,
     _SUCCESS,
     _TARGET_SIZE,
+    _WARM,
     _nlpsol,
     _terminal_function,
     _via_hand_function,
@@ -168,7 +169,8 @@ class ReducedNLP:
             self.lbg += [0.0] * size
             self.ubg += [0.0] * 3 if terminal == "position" else [0.0] * 6 + [np.inf]
         x, p, G = ca.vec(Z), ca.vertcat(ca.vec(M), q0, pv, pe), ca.vertcat(*g)
-        self.solver = _nlpsol({"x": x, "p": p, "f": f, "g": G}, dict(_IPOPT))
+        self._problem = {"x": x, "p": p, "f": f, "g": G}
+        self.solver, self._warm_solver = _nlpsol(self._problem, dict(_IPOPT)), None
         lam = ca.SX.sym("lam", G.numel())
         lagrangian = f + ca.dot(lam, G)
         H = ca.hessian(lagrangian, x)[0]
@@ -195,13 +197,15 @@ class ReducedNLP:
         f, gf, g, J, H = np.split(out, cuts)
         return f[0], gf, g, J.reshape(size, rows).T, H.reshape(size, size)
 
-    def newton(self, x, p, bounds, row_bounds, lam, *, max_iter: int = 15):
+    def newton(self, x, p, bounds, row_bounds, multipliers, *, max_iter: int = 15):
         """Solve the reduced NLP by Newton's method on its KKT conditions: (x, λ_x, λ_g, iterations) or None.
 
-        From a previous solve's x and multipliers ``lam`` (rows,) (within a time search: a
-        nearby optimum). The rows with lbg = ubg and the variables with lb = ub (held there)
-        are its equality constraints; the others are left out and must hold strictly at the
-        end (else None: :meth:`solve` then runs IPOPT). Each step solves the KKT system
+        From a previous solve's x and multipliers = (λ_x, λ_g) (within a time search: a nearby
+        optimum), on that solve's active set: the rows with lbg = ubg or a multiplier beyond
+        1e-6 of the largest (at the bound its sign names: > 0 upper) are equalities, and so are
+        the variables with lb = ub or such a bound multiplier (held at that bound); the others
+        are left out and must hold strictly at the end, and the active ones' multipliers keep
+        their signs (else None: :meth:`solve` then runs IPOPT). Each step solves the KKT system
         [H Jᵀ; J 0] of the Lagrangian f + λᵀg (exact Hessian, H + δI while the reduced Hessian
         on the null space of J is not positive definite: towards a minimum), with a
         backtracking line search on the residual ‖∇f + Jᵀλ‖² / s² + ‖c‖² (s = max(1, ‖∇f‖∞)).
@@ -210,12 +214,12 @@ class ReducedNLP:
         where the line search stalls at rounding; None when that takes more than ``max_iter``
         steps or a step fails.
         """
-        lb, ub = bounds
-        lbg, ubg = row_bounds
-        fixed, eq = lb == ub, lbg == ubg
+        (lb, ub), (lbg, ubg) = bounds, row_bounds
+        fixed, at_x = _active(lb, ub, multipliers[0])
+        eq, target = _active(lbg, ubg, multipliers[1])
         free = ~fixed
-        x = np.where(fixed, lb, np.asarray(x, dtype=float))
-        lam = np.where(eq, np.asarray(lam, dtype=float), 0.0)
+        x = np.where(fixed, at_x, np.asarray(x, dtype=float))
+        lam = np.where(eq, np.asarray(multipliers[1], dtype=float), 0.0)
         n_free = int(free.sum())
         if int(eq.sum()) > n_free:
             return None
@@ -223,7 +227,7 @@ class ReducedNLP:
         def residual(x, lam):
             f, gf, g, J, H = self._derivatives(x, p, lam)
             scale = max(1.0, float(np.max(np.abs(gf[free]), initial=0.0)))
-            grad, c = gf[free] + J[np.ix_(eq, free)].T @ lam[eq], g[eq] - lbg[eq]
+            grad, c = gf[free] + J[np.ix_(eq, free)].T @ lam[eq], g[eq] - target[eq]
             return (grad, c, scale, g, J, H, gf), float(grad @ grad) / scale**2 + float(c @ c)
 
         def converged(state, slack: float) -> bool:
@@ -264,6 +268,11 @@ class ReducedNLP:
             return None
         lam_x = np.zeros(x.size)
         lam_x[fixed] = -(gf + J.T @ lam)[fixed]
+        for values, low, high, value in ((lam_x, lb, ub, at_x), (lam, lbg, ubg, target)):
+            one_sided = (low != high) & np.isfinite(values)
+            wrong = np.where(value == high, values < 0.0, values > 0.0) & one_sided & (values != 0.0)
+            if np.any(wrong):  # a bound pulls instead of pushing: the active set changed
+                return None
         return x, lam_x, lam, iterations
 
     @staticmethod
@@ -313,19 +322,23 @@ class ReducedNLP:
         # Newton from a previous solve's point and multipliers (within a time search); cold
         # starts go to IPOPT, whose barrier globalization Newton's line search lacks
         newton = (
-            None if multipliers is None else self.newton(args["x0"], p, (lb, ub), (lbg, ubg), multipliers[1])
+            None if multipliers is None else self.newton(args["x0"], p, (lb, ub), (lbg, ubg), multipliers)
         )
         if newton is not None:
             x, lam_x, lam_g, iterations = newton
             Z = x.reshape(m + 1, n).T
             record = {"status": "newton", "iterations": iterations, "solve_time": time.perf_counter() - start}
             return Z, (lam_x, lam_g), record
-        if multipliers is not None:
+        solver = self.solver
+        if multipliers is not None:  # IPOPT from them too (the warm-start options)
+            if self._warm_solver is None:
+                self._warm_solver = _nlpsol(self._problem, {**_IPOPT, **_WARM})
+            solver = self._warm_solver
             args.update(lam_x0=multipliers[0], lam_g0=multipliers[1])
         with silenced():
-            res = self.solver(**args)
+            res = solver(**args)
         elapsed = time.perf_counter() - start
-        stats = self.solver.stats()
+        stats = solver.stats()
         status = stats["return_status"]
         if status in _INFEASIBLE:
             raise InfeasibleProblem(
@@ -342,6 +355,20 @@ class ReducedNLP:
         lam = (np.asarray(res["lam_x"]).ravel(), np.asarray(res["lam_g"]).ravel())
         record = {"status": status, "iterations": int(stats["iter_count"]), "solve_time": elapsed}
         return Z, lam, record
+
+
+def _active(low: np.ndarray, high: np.ndarray, multipliers) -> tuple[np.ndarray, np.ndarray]:
+    """Return (active, value): the entries held at a bound, and that bound (NaN elsewhere).
+
+    Equal bounds, or a multiplier beyond 1e-6 of the largest in magnitude at the bound its sign
+    names (> 0 the upper one, < 0 the lower one; IPOPT's convention), when that bound is finite.
+    """
+    mult = np.asarray(multipliers, dtype=float)
+    tiny = 1e-6 * max(1.0, float(np.max(np.abs(mult), initial=0.0)))
+    upper, lower = (mult > tiny) & np.isfinite(high), (mult < -tiny) & np.isfinite(low)
+    active = (low == high) | upper | lower
+    value = np.where(low == high, low, np.where(upper, high, np.where(lower, low, np.nan)))
+    return active, value
 
 
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
