@@ -28,11 +28,15 @@ report says how many cores it saw). Solver times exclude Python set-up where the
 reports its own; "call" times are the whole public call.
 
 ``--via`` measures instead via points (issue 22): ARMAR, T = 2 s from Q0 to QG through 5
-via points (configurations near the straight joint path, or their hand positions), at
-given times (k T / 6) or free; the joint-cost QP, IPOPT for hand points, the hand cost; and
-Drake's ``KinematicTrajectoryOptimization`` through the same 5 hand positions at the same
-times (path-energy cost), when ``pydrake`` imports. The first call of each case (the NLP
-built or loaded) is not timed; it is reported apart.
+via points (configurations near the straight joint path, their hand positions, or their hand
+poses moved 1 cm and 0.2 rad with tolerances 5 mm and 0.1 rad, which bind), at given times
+(k T / 6) or free; the joint-cost QP, hand points with the joint cost (the reduced problem on
+the via configurations, and the whole transcription NLP it replaces, in the same run), the
+hand cost; and Drake's ``KinematicTrajectoryOptimization`` through the same 5 hand positions
+at the same times (path-energy cost), when ``pydrake`` imports. The first call of each case
+(the NLP built or loaded) is not timed; it is reported apart. Medians of the wall-clock call
+and of its CPU time (``time.thread_time``: less inflated by other processes on a shared
+machine).
 
 ``--first-call`` measures instead the first hand-cost ``min_jerk`` of a fresh process (the
 same ARMAR reach, 50 knots), each run a new Python process timed from inside (imports and
@@ -47,6 +51,7 @@ the processes' CPU time (``time.process_time``, less inflated on a shared machin
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -530,46 +535,132 @@ def bench_first_call(repeat: int, before: str | None) -> list:
 QG = np.array([0.5, 0.1, -0.8, 0.9, 1.5, -0.1, 0.2])
 
 
+def _toleranced(arm, q) -> np.ndarray:
+    """The hand pose of q moved 1 cm along x and turned 0.2 rad about its z axis."""
+    F = arm.fk(q)
+    F[:3, 3] += [0.01, 0.0, 0.0]
+    c, s = np.cos(0.2), np.sin(0.2)
+    F[:3, :3] = F[:3, :3] @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return F
+
+
 def _via_cases(arm, rng, knots: int):
-    """(label, min_jerk keyword arguments) of the --via cases: 5 via points over T = 2 s."""
+    """(label, min_jerk keyword arguments, whole NLP too) of the --via cases: 5 via points over T = 2 s."""
     qs = [Q0 + (QG - Q0) * (i + 1) / 6 + rng.uniform(-0.1, 0.1, Q0.size) for i in range(5)]
     times = 2.0 * np.arange(1, 6) / 6
     common = dict(duration=2.0, knots=knots, v_max=None)
     joint = dict(common, q_goal=QG, cost="joint")
     hand = dict(common, target=arm.position(QG))
     positions = [arm.position(q) for q in qs]
+    poses = [_toleranced(arm, q) for q in qs]
+    given = [dict(t=t) for t in times]
+    free = [{} for _ in times]
+    hand_cost = dict(hand, cost="hand", joint_weight=1e-2)
     return (
         [
             (
                 "5 configurations, given times (joint QP)",
                 dict(joint, via=[Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]),
+                False,
             ),
             (
                 "5 configurations, free times (joint QP + time search)",
                 dict(joint, via=[Via.joint(q) for q in qs]),
+                False,
             ),
             (
-                "5 hand positions, given times, joint cost (IPOPT)",
+                "5 hand positions, given times, joint cost",
                 dict(
-                    hand, cost="joint", via=[Via.hand(p, t=t) for p, t in zip(positions, times, strict=True)]
+                    hand, cost="joint", via=[Via.hand(p, **g) for p, g in zip(positions, given, strict=True)]
                 ),
+                True,
             ),
             (
-                "5 hand positions, free times, joint cost (IPOPT + time search)",
+                "5 hand positions, free times, joint cost",
                 dict(hand, cost="joint", via=[Via.hand(p) for p in positions]),
+                True,
+            ),
+            (
+                "5 hand poses within 5 mm and 0.1 rad, given times, joint cost",
+                dict(
+                    hand,
+                    cost="joint",
+                    via=[Via.hand(P, tol=0.005, rot_tol=0.1, **g) for P, g in zip(poses, given, strict=True)],
+                ),
+                False,
+            ),
+            (
+                "5 hand poses within 5 mm and 0.1 rad, free times, joint cost",
+                dict(
+                    hand,
+                    cost="joint",
+                    via=[Via.hand(P, tol=0.005, rot_tol=0.1, **g) for P, g in zip(poses, free, strict=True)],
+                ),
+                True,
             ),
             (
                 "5 hand positions, given times, hand cost (IPOPT)",
-                dict(
-                    hand,
-                    cost="hand",
-                    joint_weight=1e-2,
-                    via=[Via.hand(p, t=t) for p, t in zip(positions, times, strict=True)],
-                ),
+                dict(hand_cost, via=[Via.hand(p, **g) for p, g in zip(positions, given, strict=True)]),
+                False,
+            ),
+            (
+                "5 hand positions, free times, hand cost (IPOPT + time search)",
+                dict(hand_cost, via=[Via.hand(p) for p in positions]),
+                False,
+            ),
+            (
+                "5 configurations, given times, hand cost (IPOPT)",
+                dict(hand_cost, via=[Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]),
+                False,
             ),
         ],
         positions,
         times,
+    )
+
+
+@contextlib.contextmanager
+def _whole_nlp():
+    """min_jerk without the reduced via problem: the whole transcription NLP, as before it."""
+    module = sys.modules["planner.trajopt.min_jerk"]
+
+    def declined(*args, **kwargs):
+        raise module._NotReduced
+
+    original, module._solve_reduced = module._solve_reduced, declined
+    try:
+        yield
+    finally:
+        module._solve_reduced = original
+
+
+def _via_row(arm, label: str, kwargs: dict, repeat: int, knots: int) -> tuple:
+    """One --via row: solver time, call and CPU medians of ``repeat`` calls after an untimed first."""
+    start = time.perf_counter()
+    min_jerk(arm, Q0, **kwargs)  # the first call: NLP built or loaded
+    first = time.perf_counter() - start
+    calls, cpu, solves = [], [], []
+    for _ in range(repeat):
+        start, start_cpu = time.perf_counter(), time.thread_time()
+        traj = min_jerk(arm, Q0, **kwargs)
+        cpu.append(time.thread_time() - start_cpu)
+        calls.append(time.perf_counter() - start)
+        solves.append(traj.info["solve_time"])
+    info = traj.info
+    miss = max(rec["error"] - rec["tol"] for rec in info["via"])
+    ts = ", ".join(f"{rec['t']:.3f}" for rec in info["via"])
+    path = (
+        "reduced + KKT"
+        if info.get("kkt_joints") == arm.n and any(rec["kind"] != "q" for rec in info["via"])
+        else info["solver"]
+    )
+    return (
+        f"`min_jerk` {label}, {knots} knots",
+        f"{1e3 * _median(solves):.1f}",
+        f"{1e3 * _median(calls):.1f}",
+        f"{1e3 * _median(cpu):.1f}",
+        f"{path}, {info.get('iterations')} iterations, {info.get('via_solves', 1)} solves, via error beyond "
+        f"tol {max(miss, 0.0):.1e}, times {ts} s, cost {info['cost']:.6g}; first call {1e3 * first:.0f} ms",
     )
 
 
@@ -578,27 +669,11 @@ def bench_via(repeat: int, knots: int) -> list:
     arm = pl.robots.armar7()
     cases, positions, times = _via_cases(arm, np.random.default_rng(0), knots)
     rows = []
-    for label, kwargs in cases:
-        start = time.perf_counter()
-        min_jerk(arm, Q0, **kwargs)  # the first call: NLP built or loaded
-        first = time.perf_counter() - start
-        calls, solves = [], []
-        for _ in range(repeat):
-            start = time.perf_counter()
-            traj = min_jerk(arm, Q0, **kwargs)
-            calls.append(time.perf_counter() - start)
-            solves.append(traj.info["solve_time"])
-        miss = max(rec["error"] for rec in traj.info["via"])
-        ts = ", ".join(f"{rec['t']:.3f}" for rec in traj.info["via"])
-        rows.append(
-            (
-                f"`min_jerk` {label}, {knots} knots",
-                f"{1e3 * _median(solves):.1f}",
-                f"{1e3 * _median(calls):.1f}",
-                f"{traj.info['solver']}, {traj.info.get('via_solves', 1)} solves, via error {miss:.1e}, "
-                f"times {ts} s, cost {traj.info['cost']:.4g}; first call {1e3 * first:.0f} ms",
-            )
-        )
+    for label, kwargs, before in cases:
+        rows.append(_via_row(arm, label, kwargs, repeat, knots))
+        if before:
+            with _whole_nlp():
+                rows.append(_via_row(arm, label + " — whole NLP (before)", kwargs, repeat, knots))
     rows.append(_derivative_free(arm, cases[0][1], cases[1][1]))
     rows += bench_drake_via(arm, positions, times, repeat)
     return rows
@@ -635,6 +710,7 @@ def _derivative_free(arm, given: dict, free: dict) -> tuple:
         "Nelder–Mead over the same 5 times (each a given-time QP), from the given times",
         "",
         f"{1e3 * elapsed:.0f}",
+        "",
         f"{count['solves']} solves in all; within 1e-6 of the search's optimum after "
         f"{reached if reached is not None else 'never (in 2000)'} solves (the gradient search: "
         f"{best.info['via_solves']})",
@@ -653,7 +729,9 @@ def bench_drake_via(arm, positions, times, repeat) -> list:
             Solve,
         )
     except ImportError:
-        return [("Drake KinematicTrajectoryOptimization, 5 hand positions", "—", "", "pydrake not installed")]
+        return [
+            ("Drake KinematicTrajectoryOptimization, 5 hand positions", "—", "", "", "pydrake not installed")
+        ]
     plant = MultibodyPlant(0.0)
     Parser(plant).AddModelsFromString(_urdf(arm), "urdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base"))
@@ -661,9 +739,9 @@ def bench_drake_via(arm, positions, times, repeat) -> list:
     context = plant.CreateDefaultContext()
     n, duration, points = arm.n, 2.0, 16
     goal = arm.position(QG)
-    elapsed, ok, miss = [], True, 0.0
+    elapsed, cpu, ok, miss = [], [], True, 0.0
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         trajopt = KinematicTrajectoryOptimization(n, points)
         prog = trajopt.get_mutable_prog()
         trajopt.AddDurationConstraint(duration, duration)
@@ -679,6 +757,7 @@ def bench_drake_via(arm, positions, times, repeat) -> list:
         guess = np.linspace(Q0, QG, points)
         trajopt.SetInitialGuess(BsplineTrajectory(trajopt.basis(), list(guess.reshape(points, n, 1))))
         result = Solve(prog)
+        cpu.append(time.thread_time() - start_cpu)
         elapsed.append(time.perf_counter() - start)
         ok = ok and result.is_success()
         traj = trajopt.ReconstructTrajectory(result)
@@ -697,6 +776,7 @@ def bench_drake_via(arm, positions, times, repeat) -> list:
             f"({result.get_solver_id().name()})",
             f"{1e3 * _median(elapsed):.0f}",
             "",
+            f"{1e3 * _median(cpu):.0f}",
             f"success {ok}, {points} control points, path-energy cost, via error {miss:.1e} m",
         )
     ]
@@ -732,8 +812,8 @@ def main(argv=None) -> None:
     if args.via:
         load = os.getloadavg()[0]
         rows = bench_via(args.repeat, args.knots)
-        print("| what | solver time [ms] | call [ms] | notes |")
-        print("|---|---:|---:|---|")
+        print("| what | solver time [ms] | call [ms] | CPU [ms] | notes |")
+        print("|---|---:|---:|---:|---|")
         for row in rows:
             print("| " + " | ".join(row) + " |")
         end = os.getloadavg()[0]

@@ -557,7 +557,9 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
             solve_at(s0)
         except InfeasibleProblem:  # the spread times break a rate bound: start where none binds
             s0 = _rate_free_times(pb, end, hull)
-    s, solves = search(evaluate, s0, free) if free.any() else (s0, 1)
+    # IPOPT's solves (tol 1e-9) fix the times to ~1e-8 (normalized); the QP's to rounding
+    xtol = 1e-8 if pb.solver == "ipopt" else 1e-10
+    s, solves = search(evaluate, s0, free, xtol=xtol) if free.any() else (s0, 1)
     x, mult, record, f = solve_at(s)
     info.update(seen[np.asarray(s, dtype=float).tobytes()][1])
     spent = [out[2] for out, _ in seen.values()]
