@@ -61,11 +61,12 @@ def test_reduced_gradient_matches_finite_differences(arm):
             assert grad[i] == pytest.approx(fd, rel=1e-6, abs=1e-6 * np.max(np.abs(grad)))
 
 
-@pytest.mark.parametrize("given", [True, False])
-def test_hand_vias_joint_cost_equal_the_whole_nlp(arm, monkeypatch, given):
+@pytest.mark.parametrize("given, pose", [(True, False), (False, False), (True, True)])
+def test_hand_vias_joint_cost_equal_the_whole_nlp(arm, monkeypatch, given, pose):
     vias, times = via_points(3, seed=23)
     via = [Via.hand(arm.position(v), t=t if given else None) for v, t in zip(vias, times, strict=True)]
-    kwargs = dict(target=arm.position(QG), duration=T, knots=30, cost="joint", v_max=None, via=via)
+    target = arm.fk(QG) if pose else arm.position(QG)
+    kwargs = dict(target=target, duration=T, knots=30, cost="joint", v_max=None, via=via)
     reduced = min_jerk(arm, Q0, **kwargs)
     assert reduced.info["kkt_joints"] == arm.n  # the reduced path, every joint on the KKT formula
     _whole_nlp(monkeypatch)
@@ -77,7 +78,10 @@ def test_hand_vias_joint_cost_equal_the_whole_nlp(arm, monkeypatch, given):
     np.testing.assert_allclose(got, [rec["t"] for rec in whole.info["via"]], atol=1e-6)
     for rec, v in zip(reduced.info["via"], via, strict=True):
         assert np.linalg.norm(arm.position(reduced.at(rec["t"])[0]) - v.value) <= 1e-9
-    assert np.linalg.norm(arm.position(reduced.q[-1]) - arm.position(QG)) <= 1e-9
+    end = arm.fk(reduced.q[-1])
+    assert np.linalg.norm(end[:3, 3] - arm.position(QG)) <= 1e-9
+    if pose:
+        assert np.linalg.norm(end[:3, :3] - target[:3, :3]) <= 1e-8
 
 
 def test_hand_via_configurations_are_flash_hogan_optimal(arm):

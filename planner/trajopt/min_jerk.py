@@ -903,8 +903,13 @@ def min_jerk(
         A via at t constrains the exact cubic at t (not the nearest knot). Free times are
         optimized by a nested search over solves at fixed times, each giving the cost's
         exact gradient in the times from the via rows' multipliers. Configurations go into
-        the joint QP; hand points make the default solver IPOPT (also for the joint cost),
-        started from the joint QP through numeric-IK configurations of them. The result's
+        the joint QP; hand points make the default solver IPOPT. With the joint cost, IPOPT
+        solves the small problem on the via configurations (:mod:`planner.trajopt.reduced`;
+        Newton's method from the last solve within a time search) and the joint QP through
+        them gives the motion, which is the whole NLP's optimum when no inequality binds
+        (``info["kkt_joints"]`` = n); otherwise, and for the hand cost, IPOPT solves the whole
+        transcription, started from that joint-cost optimum (or the joint QP through
+        numeric-IK configurations of the hand points). The result's
         ``info["via"]`` lists per via point its time t [s], ``free``, ``error`` (max_j |Δq_j|
         [rad] or the hand's distance [m]), ``rot_error`` [rad] (a pose), ``speed`` and
         ``acceleration`` (a stop), all on the exact cubic, and ``info["via_solves"]`` the

@@ -20,8 +20,13 @@ z_e only, so the motion's problem is the small NLP
     subject to  the hand rows of every hand via point on its z_v, the target rows on z_e,
                 |z_v − q_v| ≤ tol for a configuration via point (z_e = q_goal for a fixed end)
 
-of (m + 1) n variables, solved by IPOPT (:class:`ReducedNLP`; M, q0 and the targets are
-parameters, so one solver serves every time). Passing its Z to the joint QP as configuration
+of (m + 1) n variables (35 + 7 for ARMAR and 5 via points, where the whole NLP has ~1 400),
+solved by IPOPT (:class:`ReducedNLP`; M, q0 and the targets are parameters, so one solver
+serves every time), or, from the last solve of a time search, by Newton's method on that
+solve's active set (:meth:`ReducedNLP.newton`: 1–6 steps where IPOPT restarts its barrier).
+The joint limits are not rows of it: the configurations and the motion are checked against
+them afterwards. The gradient of V in the times at fixed Z (:meth:`ReducedCost.gradient`)
+is the envelope gradient of the free-time search. Passing Z to the joint QP as configuration
 via points gives the transcription's variables; when every joint of that QP is on its KKT fast
 path (no inequality row binds: :func:`planner.trajopt.qp.solve_joint_qp`), the pair is a KKT
 point of the whole transcription NLP (the QP's conditions in x, the small NLP's in Z), which

@@ -28,7 +28,9 @@ So a via at a given time is a constraint on the cubic at that exact time, not a 
 grid stays uniform and the result keeps its C² piecewise cubic
 (:class:`~planner.polynomial.KnotStates`). Configuration and rest rows are linear (the QP
 of :mod:`planner.trajopt.qp`, or linear rows of IPOPT); hand rows are nonlinear, on a
-configuration variable z_v = q(s_v) of the NLP (:mod:`planner.trajopt.nlp`).
+configuration variable z_v = q(s_v) of the NLP (:mod:`planner.trajopt.nlp`). With the joint
+cost, the motion through given z_v is the QP's closed form, so hand rows reduce to a small
+NLP over the z_v (:mod:`planner.trajopt.reduced`).
 
 Free times, by a nested search over the via times. The optimal normalized cost V(s) of the
 motion with the via times s fixed is differentiable in s (envelope theorem, L = f + λᵀg):
@@ -39,7 +41,7 @@ with λ⁰, λ¹, λ² the multipliers of the via's rows on q(s_v), q'(s_v), q''
 derivative of each row in s is the next derivative of the cubic), so every solve gives V
 and its exact gradient. The search (:func:`search`) runs BFGS on unconstrained variables
 that keep the order of the list and a gap of :data:`MIN_GAP` (softmax weights of the gaps
-between given times), and converges in a few solves (about 20 for 5 free via points;
+between given times), and converges in a few solves (15–20 for 5 free via points;
 benchmarks/trajopt.md, "Via points", with Nelder–Mead over the same times for comparison).
 The time as a variable of one NLP was not chosen: it makes even the joint cost nonconvex
 (the times multiply the knot states) and breaks the uniform grid.
