@@ -176,3 +176,22 @@ def test_newton_and_ipopt_agree_on_the_reduced_nlp(arm, toleranced):
     cold, _, rec_cold = nlp.solve(moved, Q0, via, end, start, q_goal=QG)
     assert rec_warm["status"] == "newton" and rec_cold["status"] != "newton"
     np.testing.assert_allclose(warm, cold, atol=1e-7)
+
+
+def test_mixed_via_points_with_a_stop_equal_the_whole_nlp(arm, monkeypatch):
+    """A configuration within a binding tolerance at a free time, then a hand stop on a knot."""
+    vias, _ = via_points(2, seed=28)
+    free = min_jerk(arm, Q0, q_goal=QG, duration=T, knots=21, cost="joint", v_max=None)
+    far = free.at(0.6)[0] + 0.2  # the unconstrained motion passes 0.2 rad away from it
+    via = [Via.joint(far, tol=0.05), Via.hand(arm.position(vias[1]), t=1.3, stop=True)]  # 1.3 s: knot 13
+    kwargs = dict(q_goal=QG, duration=T, knots=21, cost="joint", v_max=None, via=via)
+    reduced = min_jerk(arm, Q0, **kwargs)
+    assert reduced.info["kkt_joints"] == arm.n
+    first, second = reduced.info["via"]
+    assert first["error"] == pytest.approx(0.05, abs=1e-9) and first["free"]
+    assert second["speed"] <= 1e-9 and second["acceleration"] <= 1e-9 and second["error"] <= 1e-9
+    _whole_nlp(monkeypatch)
+    whole = min_jerk(arm, Q0, **kwargs)
+    assert reduced.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-7)
+    assert first["t"] == pytest.approx(whole.info["via"][0]["t"], abs=1e-5)
+    np.testing.assert_allclose(reduced.q, whole.q, atol=1e-5)
