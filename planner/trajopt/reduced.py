@@ -210,7 +210,8 @@ class ReducedNLP:
         1e-6 of the largest (at the bound its sign names: > 0 upper) are equalities, and so are
         the variables with lb = ub or such a bound multiplier (held at that bound); the others
         are left out and must hold strictly at the end, and the active ones' multipliers keep
-        their signs (else None: :meth:`solve` then runs IPOPT). Each step solves the KKT system
+        their signs, and the reduced Hessian is positive definite there (a strict local
+        minimum; else None: :meth:`solve` then runs IPOPT). Each step solves the KKT system
         [H Jᵀ; J 0] of the Lagrangian f + λᵀg (exact Hessian, H + δI while the reduced Hessian
         on the null space of J is not positive definite: towards a minimum), with a
         backtracking line search on the residual ‖∇f + Jᵀλ‖² / s² + ‖c‖² (s = max(1, ‖∇f‖∞)).
@@ -268,6 +269,9 @@ class ReducedNLP:
                     break
                 return None
             x, lam, state, r = trial_x, trial_lam, trial, r_trial
+        curvature = self._curvature(H[np.ix_(free, free)], J[np.ix_(eq, free)])
+        if curvature is None or curvature <= 1e-10:  # not a strict local minimum: IPOPT decides
+            return None
         inside = np.all(x[free] > lb[free]) and np.all(x[free] < ub[free])
         if not (inside and np.all(g[~eq] > lbg[~eq]) and np.all(g[~eq] < ubg[~eq])):
             return None
@@ -281,20 +285,33 @@ class ReducedNLP:
         return x, lam_x, lam, iterations
 
     @staticmethod
-    def _kkt_step(H, J, grad, c):
-        """Return the Newton step [dx; dλ] of the KKT system, or None when J is rank-deficient.
+    def _curvature(H, J) -> float | None:
+        """Return the lowest eigenvalue of the reduced Hessian Nᵀ H N over 1 + max|H| (N: null space of J).
 
-        H + δI (δ from 0, growing) until the reduced Hessian Nᵀ (H + δI) N on the null space N
-        of J is positive definite: the step then heads for a minimum, not a saddle.
+        None when J is rank-deficient (to 1e-10 of its largest singular value).
         """
-        n_free, n_eq = H.shape[0], J.shape[0]
+        n_eq = J.shape[0]
         _, sigma, Vt = np.linalg.svd(J)
         if n_eq and sigma[-1] <= 1e-10 * sigma[0]:
             return None
         N = Vt[n_eq:].T
         lowest = float(np.min(np.linalg.eigvalsh(N.T @ H @ N), initial=np.inf))
+        return lowest / (1.0 + float(np.max(np.abs(H), initial=0.0)))
+
+    @classmethod
+    def _kkt_step(cls, H, J, grad, c):
+        """Return the Newton step [dx; dλ] of the KKT system, or None when J is rank-deficient.
+
+        With H + δI: δ = 0 when the reduced Hessian on the null space of J is positive definite
+        (beyond 1e-10 of H's scale), else the shift that lifts its lowest eigenvalue to 1e-8 of
+        that scale, so that the step heads for a minimum, not a saddle.
+        """
+        n_free, n_eq = H.shape[0], J.shape[0]
+        lowest = cls._curvature(H, J)
+        if lowest is None:
+            return None
         scale = 1.0 + float(np.max(np.abs(H), initial=0.0))
-        delta = 0.0 if lowest > 1e-10 * scale else 1e-8 * scale - lowest
+        delta = 0.0 if lowest > 1e-10 else (1e-8 - lowest) * scale
         K = np.block([[H + delta * np.eye(n_free), J.T], [J, np.zeros((n_eq, n_eq))]])
         return np.linalg.solve(K, -np.r_[grad, c])
 
