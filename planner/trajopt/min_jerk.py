@@ -907,7 +907,8 @@ def min_jerk(
         solves the small problem on the via configurations (:mod:`planner.trajopt.reduced`;
         Newton's method from the last solve within a time search) and the joint QP through
         them gives the motion, which is the whole NLP's optimum when no inequality binds
-        (``info["kkt_joints"]`` = n); otherwise, and for the hand cost, IPOPT solves the whole
+        (``info["kkt_joints"]`` = n; ``status`` that of the last small solve, "newton" for
+        Newton's); otherwise, and for the hand cost, IPOPT solves the whole
         transcription, started from that joint-cost optimum (or the joint QP through
         numeric-IK configurations of the hand points). The result's
         ``info["via"]`` lists per via point its time t [s], ``free``, ``error`` (max_j |Δq_j|
