@@ -206,26 +206,64 @@ class ReducedNLP:
         """Solve the reduced NLP by Newton's method on its KKT conditions: (x, λ_x, λ_g, iterations) or None.
 
         From a previous solve's x and multipliers = (λ_x, λ_g) (within a time search: a nearby
-        optimum), on that solve's active set: the rows with lbg = ubg or a multiplier beyond
-        1e-6 of the largest (at the bound its sign names: > 0 upper) are equalities, and so are
-        the variables with lb = ub or such a bound multiplier (held at that bound); the others
-        are left out and must hold strictly at the end, and the active ones' multipliers keep
-        their signs, and the reduced Hessian is positive definite there (a strict local
-        minimum; else None: :meth:`solve` then runs IPOPT). Each step solves the KKT system
-        [H Jᵀ; J 0] of the Lagrangian f + λᵀg (exact Hessian, H + δI while the reduced Hessian
-        on the null space of J is not positive definite: towards a minimum), with a
-        backtracking line search on the residual ‖∇f + Jᵀλ‖² / s² + ‖c‖² (s = max(1, ‖∇f‖∞)).
-        Converged when ‖c‖∞ ≤ 1e-12 and ‖∇f + Jᵀλ‖∞ ≤ 1e-11 s on the free variables (the
-        gradient in the times at fixed Z is first-order in Z's error), or within 100 times that
-        where the line search stalls at rounding; None when that takes more than ``max_iter``
-        steps or a step fails.
+        optimum), on an active set: first that solve's, the rows with lbg = ubg or a multiplier
+        beyond 1e-6 of the largest (at the bound its sign names: > 0 upper) as equalities, and
+        the variables with lb = ub or such a bound multiplier held at that bound; the others
+        left out (:meth:`_newton_on`). At its solution, a left-out row or variable beyond its
+        bound joins the set at that bound and an active one whose multiplier pulls instead of
+        pushing leaves it, and Newton runs again (at most 4 sets). Returns when the solution
+        satisfies every left-out bound strictly and every active multiplier has its sign; None
+        otherwise, or when a run fails (:meth:`solve` then runs IPOPT).
         """
         (lb, ub), (lbg, ubg) = bounds, row_bounds
         fixed, at_x = _active(lb, ub, multipliers[0])
         eq, target = _active(lbg, ubg, multipliers[1])
-        free = ~fixed
         x = np.where(fixed, at_x, np.asarray(x, dtype=float))
         lam = np.where(eq, np.asarray(multipliers[1], dtype=float), 0.0)
+        total = 0
+        for _ in range(4):
+            out = self._newton_on(x, p, lam, (fixed, at_x), (eq, target), max_iter=max_iter)
+            if out is None:
+                return None
+            x, lam, g, J, gf, iterations = out
+            total += iterations
+            lam_x = np.zeros(x.size)
+            lam_x[fixed] = -(gf + J.T @ lam)[fixed]
+            changed = False
+            for value, mult, active, at, low, high in (
+                (x, lam_x, fixed, at_x, lb, ub),
+                (g, lam, eq, target, lbg, ubg),
+            ):
+                one_sided = active & (low != high)
+                pulls = one_sided & np.where(at == high, mult < 0.0, mult > 0.0)
+                below, above = ~active & (value <= low), ~active & (value >= high)
+                if pulls.any() or below.any() or above.any():
+                    changed = True
+                    active[pulls], at[pulls], mult[pulls] = False, np.nan, 0.0
+                    active[below], at[below] = True, low[below]
+                    active[above], at[above] = True, high[above]
+            if not changed:
+                return x, lam_x, lam, total
+            x = np.where(fixed, at_x, x)
+        return None
+
+    def _newton_on(self, x, p, lam, variables, rows, *, max_iter: int):
+        """Run Newton's method on one active set: (x, λ_g, g, J, ∇f, iterations) or None.
+
+        ``variables`` = (held, value) and ``rows`` = (active, value): the variables held at a
+        value and the rows that are equalities at one (:meth:`newton`). Each step solves the
+        KKT system [H Jᵀ; J 0] of the Lagrangian f + λᵀg on the free variables and active rows
+        (exact Hessian, H + δI while the reduced Hessian on the null space of J is not positive
+        definite: towards a minimum), with a backtracking line search on the residual
+        ‖∇f + Jᵀλ‖² / s² + ‖c‖² (s = max(1, ‖∇f‖∞)). Converged when ‖c‖∞ ≤ 1e-12 and
+        ‖∇f + Jᵀλ‖∞ ≤ 1e-11 s on the free variables (the gradient in the times at fixed Z is
+        first-order in Z's error), or within 100 times that where the line search stalls at
+        rounding, and the reduced Hessian is positive definite there (a strict local minimum);
+        None when that takes more than ``max_iter`` steps, a step fails or the point is not
+        such a minimum.
+        """
+        (fixed, _), (eq, target) = variables, rows
+        free = ~fixed
         n_free = int(free.sum())
         if int(eq.sum()) > n_free:
             return None
@@ -243,6 +281,7 @@ class ReducedNLP:
                 and np.max(np.abs(grad), initial=0.0) <= 1e-11 * slack * scale
             )
 
+        lam = np.where(eq, lam, 0.0)
         state, r = residual(x, lam)
         for iterations in range(max_iter + 1):
             grad, c, scale, g, J, H, gf = state
@@ -272,17 +311,7 @@ class ReducedNLP:
         curvature = self._curvature(H[np.ix_(free, free)], J[np.ix_(eq, free)])
         if curvature is None or curvature <= 1e-10:  # not a strict local minimum: IPOPT decides
             return None
-        inside = np.all(x[free] > lb[free]) and np.all(x[free] < ub[free])
-        if not (inside and np.all(g[~eq] > lbg[~eq]) and np.all(g[~eq] < ubg[~eq])):
-            return None
-        lam_x = np.zeros(x.size)
-        lam_x[fixed] = -(gf + J.T @ lam)[fixed]
-        for values, low, high, value in ((lam_x, lb, ub, at_x), (lam, lbg, ubg, target)):
-            one_sided = (low != high) & np.isfinite(values)
-            wrong = np.where(value == high, values < 0.0, values > 0.0) & one_sided & (values != 0.0)
-            if np.any(wrong):  # a bound pulls instead of pushing: the active set changed
-                return None
-        return x, lam_x, lam, iterations
+        return x, lam, g, J, gf, iterations
 
     @staticmethod
     def _curvature(H, J) -> float | None:
