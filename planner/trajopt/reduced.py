@@ -189,7 +189,7 @@ class ReducedNLP:
         for i, arg in enumerate(self._args):
             buffer.set_arg(i, memoryview(arg))  # type: ignore[call-arg, arg-type]
         buffer.set_res(0, memoryview(self._out))  # type: ignore[call-arg, arg-type]
-        self._buffer = buffer
+        self._buffer = buffer  # kept alive: it holds the bindings _evaluate uses
 
     def _derivatives(self, x, p, lam):
         """Return f, ∇f (size,), g (rows,), J (rows, size), ∇²(f + λᵀg) (size, size) at x (one call)."""
