@@ -127,7 +127,7 @@ def central_jacobian(cm: CollisionModel, q: np.ndarray, h: float = 1e-6) -> np.n
     for j in range(cm.arm.n):
         e = np.zeros(cm.arm.n)
         e[j] = h
-        cols.append((cm.signed_distances(q + e)[0] - cm.signed_distances(q - e)[0]) / (2 * h))
+        cols.append((cm.proxy_distances(q + e)[0] - cm.proxy_distances(q - e)[0]) / (2 * h))
     return np.column_stack(cols)
 
 
@@ -419,7 +419,7 @@ def test_sphere_centres_and_world_distances_against_pinocchio(mixed):
     for q in configurations(arm, 5, 9):
         pin.forwardKinematics(model, data, q)
         centres = np.array([data.oMi[j].act(c) for j, c in zip(joints, proxy.centers, strict=True)])
-        d, _ = mixed.signed_distances(q)
+        d, _ = mixed.proxy_distances(q)
         for i, pair in enumerate(mixed.proxy_pairs):
             if pair.kind == "self":
                 want = (
@@ -463,7 +463,7 @@ def test_a_non_convex_world_mesh_is_measured_through_its_convex_hull(mixed):
     below = 0
     for q in configurations(arm, 20, 10):
         pin.forwardKinematics(model, data, q)
-        d, _ = mixed.signed_distances(q)
+        d, _ = mixed.proxy_distances(q)
         for i in rows:
             s = mixed.proxy_pairs[i].a
             c = data.oMi[joints[s]].act(proxy.centers[s])
@@ -487,7 +487,7 @@ def _gradient_errors(cm: CollisionModel, Q: np.ndarray) -> tuple[np.ndarray, np.
     """Relative errors of every row at every q, and which rows are penetrating (d < 0)."""
     errors, inside = [], []
     for q in Q:
-        d, J = cm.signed_distances(q)
+        d, J = cm.proxy_distances(q)
         errors.append(relative_errors(J, central_jacobian(cm, q)))
         inside.append(d < 0)
     return np.concatenate(errors), np.concatenate(inside)
@@ -536,7 +536,7 @@ def test_coincident_sphere_centres_return_a_one_sided_derivative():
     cm = CollisionModel(arm, None)
     q0 = np.zeros(3)
     (row,) = [i for i, p in enumerate(cm.proxy_pairs) if p.kind == "self"]
-    d0, J0 = cm.signed_distances(q0)
+    d0, J0 = cm.proxy_distances(q0)
     assert d0[row] == pytest.approx(-0.09, abs=1e-15)
     # J0 is e_zᵀ (J_c(a) − J_c(b)) (the documented normal), with the point Jacobians from Pinocchio
     model, data = arm.model, arm.model.createData()
@@ -555,10 +555,10 @@ def test_coincident_sphere_centres_return_a_one_sided_derivative():
     rng = np.random.default_rng(13)
     for v in rng.normal(size=(100, 3)):
         t = 1e-6
-        assert cm.signed_distances(q0 + t * v)[0][row] - d0[row] >= t * J0[row] @ v - 1e-13
+        assert cm.proxy_distances(q0 + t * v)[0][row] - d0[row] >= t * J0[row] @ v - 1e-13
     v = np.linalg.lstsq(dJ, [0.0, 0.0, 1.0], rcond=None)[0]
     if np.linalg.norm(dJ @ v - [0, 0, 1]) < 1e-9:
-        assert cm.signed_distances(q0 + 1e-6 * v)[0][row] - d0[row] == pytest.approx(
+        assert cm.proxy_distances(q0 + 1e-6 * v)[0][row] - d0[row] == pytest.approx(
             1e-6 * J0[row] @ v, rel=1e-6
         )
 
@@ -578,12 +578,12 @@ def test_sphere_centre_on_a_box_face_edge_and_inside_the_box():
         sc = Scene([SceneObject("box", (Shape.box(*size, pose=_offset(np.eye(4), box_centre)),))])
         cm = CollisionModel(arm, sc)
         q0 = np.zeros(3)
-        d0, J0 = cm.signed_distances(q0)
+        d0, J0 = cm.proxy_distances(q0)
         if not kink:
             np.testing.assert_allclose(J0, central_jacobian(cm, q0, 1e-7), atol=1e-7)
         for v in rng.normal(size=(100, 3)):
             t = 1e-6
-            assert cm.signed_distances(q0 + t * v)[0][0] - d0[0] >= t * J0[0] @ v - 1e-12, where
+            assert cm.proxy_distances(q0 + t * v)[0][0] - d0[0] >= t * J0[0] @ v - 1e-12, where
 
 
 # -- the separation certificate (GJK on the support functions) -----------------------------------

@@ -94,7 +94,7 @@ def test_a_model_pickles_as_its_arm_scene_and_margin():
     other = pickle.loads(pickle.dumps(cm))
     assert other.margin == 0.01 and len(other.pairs) == len(cm.pairs)
     for q in configurations(cm.arm, 5, 29):
-        for a, b in zip(cm.signed_distances(q), other.signed_distances(q), strict=True):
+        for a, b in zip(cm.proxy_distances(q), other.proxy_distances(q), strict=True):
             np.testing.assert_array_equal(a, b)
         assert cm.in_collision(q) == other.in_collision(q)
 
@@ -124,7 +124,7 @@ def _check_conservative(scenario: str, count: int, seed: int) -> None:
         cm = model(scenario, proxy)
         for q in configurations(cm.arm, count, seed):
             exact = truth.clearance(q)
-            proxy_clearance = cm.signed_distances(q)[0].min()
+            proxy_clearance = cm.proxy_distances(q)[0].min()
             assert proxy_clearance <= max(exact, 0.0) + 1e-9, (proxy, q, proxy_clearance, exact)
 
 
@@ -144,7 +144,7 @@ def test_the_spherized_urdf_is_not_conservative():
     """The check above has teeth: the 59 spheres of the spherized URDF miss the meshes somewhere."""
     cm = model("box_panda", "spherized")
     truth = independent("box_panda")
-    excess = [cm.signed_distances(q)[0].min() - truth.clearance(q) for q in configurations(cm.arm, 60, 26)]
+    excess = [cm.proxy_distances(q)[0].min() - truth.clearance(q) for q in configurations(cm.arm, 60, 26)]
     assert max(excess) > 1e-3
 
 
@@ -221,7 +221,7 @@ def test_an_obstacle_inside_a_link_is_a_contact_though_the_spheres_miss_it():
     ball = Scene([SceneObject("pebble", (Shape.sphere(0.01, pose=_offset(np.eye(4), middle)),))])
     cm = CollisionModel(arm, ball)
     q = np.zeros(3)
-    assert cm.signed_distances(q)[0].min() > 0.01  # the proxy alone would call it free
+    assert cm.proxy_distances(q)[0].min() > 0.01  # the proxy alone would call it free
     assert cm.in_collision(q)
     assert cm.clearance(q) <= 0
     assert cm.pair_lower_bounds(q)[0] <= 0
@@ -267,9 +267,9 @@ def test_bad_input_is_one_line():
         lambda: cm.in_collision(np.full(7, np.nan)),
         lambda: cm.in_collision([0, 0, 0, 0, 0, 0, np.inf]),
         lambda: cm.in_collision("q"),
-        lambda: cm.signed_distances(np.zeros((7, 1))),
-        lambda: cm.signed_distances(np.zeros(7), pairs=[len(cm.proxy_pairs)]),
-        lambda: cm.signed_distances(np.zeros(7), pairs=[0.5]),
+        lambda: cm.proxy_distances(np.zeros((7, 1))),
+        lambda: cm.proxy_distances(np.zeros(7), pairs=[len(cm.proxy_pairs)]),
+        lambda: cm.proxy_distances(np.zeros(7), pairs=[0.5]),
         lambda: cm.clearance(np.array([np.nan] * 7)),
         lambda: cm.pair_lower_bounds(np.zeros(7), threshold=np.nan),
         lambda: cm.in_collision_batch(np.zeros((3, 6))),
@@ -284,8 +284,8 @@ def test_bad_input_is_one_line():
             case()
         _one_line(e)
     with pytest.raises(PlannerError):
-        cm.signed_distances(np.full(7, 1e7))
-    d, J = cm.signed_distances([0.0] * 7, pairs=[3, 1])
+        cm.proxy_distances(np.full(7, 1e7))
+    d, J = cm.proxy_distances([0.0] * 7, pairs=[3, 1])
     assert d.shape == (2,) and J.shape == (2, 7)
 
 
@@ -317,7 +317,7 @@ def test_casadi_function_values_jacobian_and_an_ipopt_solve():
     cm = CollisionModel(with_proxy(panda(), spherized()), sc)
     f = cm.casadi_function()
     q0 = np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
-    d, J = cm.signed_distances(q0)
+    d, J = cm.proxy_distances(q0)
     np.testing.assert_allclose(np.asarray(f(q0)).ravel(), d)
     x = ca.MX.sym("q", 7)
     jac = ca.Function("proxy_jacobian", [x], [ca.jacobian(f(x), x)])
@@ -334,7 +334,7 @@ def test_casadi_function_values_jacobian_and_an_ipopt_solve():
         sol = solver(x0=q0, lbg=0.02, ubg=np.inf, lbx=cm.arm.lower, ubx=cm.arm.upper)
     assert solver.stats()["success"]
     q = np.asarray(sol["x"]).ravel()
-    dq = cm.signed_distances(q, pairs=world)[0]
+    dq = cm.proxy_distances(q, pairs=world)[0]
     assert dq.min() >= 0.02 - 1e-6
     assert dq.min() <= 0.02 + 1e-4  # the wall is in the way: the constraint is active
     assert np.linalg.norm(q - goal) > 0.05

@@ -126,7 +126,7 @@ def test_rows_are_the_linearized_damper_of_the_near_pairs_and_keep_zero_feasible
     damper = Damper(cm, xi=xi, d_influence=d_i, d_safe=d_s, rows_per_pair=per_pair, dt=0.01)
     damper.start(q)
     A, b = damper.rows(q, np.zeros(arm.n), -WIDE, WIDE)
-    d, J = cm.signed_distances(q)
+    d, J = cm.proxy_distances(q)
     moving = _moving(cm)
     near = np.flatnonzero((d < d_i) & moving)
     expected = _damper_rhs(d[near], 0.0)
@@ -143,7 +143,7 @@ def test_rows_are_the_linearized_damper_of_the_near_pairs_and_keep_zero_feasible
     for j in range(arm.n):
         e = np.zeros(arm.n)
         e[j] = h
-        fd[:, j] = (cm.signed_distances(q + e)[0][near] - cm.signed_distances(q - e)[0][near]) / (2 * h)
+        fd[:, j] = (cm.proxy_distances(q + e)[0][near] - cm.proxy_distances(q - e)[0][near]) / (2 * h)
     rows_by_b = A[order]
     fd_by_b = fd[np.argsort(expected)]
     np.testing.assert_allclose(rows_by_b, fd_by_b, atol=1e-6)
@@ -160,7 +160,7 @@ def test_the_rows_bound_the_change_of_the_approach_speed_and_drop_what_the_box_i
     v = rng.normal(scale=0.01, size=arm.n)  # [rad per step]
     damper = Damper(cm, xi=0.3, d_influence=0.08, d_safe=0.01, rows_per_pair=10_000, dt=0.0025)  # λdt = 1/4
     damper.start(q)
-    d, J = cm.signed_distances(q)
+    d, J = cm.proxy_distances(q)
     near = np.flatnonzero((d < 0.08) & _moving(cm))
     want = _damper_rhs(d[near], J[near] @ v, dt=0.0025)
     assert np.count_nonzero(want != _damper_rhs(d[near], 0.0, dt=0.0025)) > near.size // 2  # θ̇ counts
@@ -186,7 +186,7 @@ def test_the_rows_keep_the_nearest_pairs_of_each_exact_pair():
     damper = Damper(cm, xi=0.3, d_influence=0.08, d_safe=0.01, rows_per_pair=2, dt=0.01)
     damper.start(q)
     A, b = damper.rows(q, np.zeros(7), -WIDE, WIDE)
-    d, J = cm.signed_distances(q)
+    d, J = cm.proxy_distances(q)
     exact = np.array([p.pair for p in cm.proxy_pairs])
     moving = _moving(cm)
     rhs = np.full(d.size, -np.inf)
@@ -209,10 +209,10 @@ def test_the_travel_bound_holds_along_segments():
     for _ in range(100):
         q = rng.uniform(arm.lower, arm.upper)
         dq = rng.normal(size=arm.n) * rng.uniform(0.01, 0.5)
-        d0 = cm.signed_distances(q)[0]
+        d0 = cm.proxy_distances(q)[0]
         for s in np.linspace(0.1, 1.0, 10):
             bound = displacements(R, s * np.abs(dq)).ravel()[key]
-            change = np.abs(cm.signed_distances(q + s * dq)[0] - d0)
+            change = np.abs(cm.proxy_distances(q + s * dq)[0] - d0)
             assert np.all(change[bound == 0] < 1e-12)
             worst = max(worst, float(np.max(change[bound > 0] / bound[bound > 0])))
     assert worst <= 1.0

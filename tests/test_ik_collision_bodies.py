@@ -127,7 +127,7 @@ def test_built_in_arms_have_capsule_geometry_that_the_collision_model_checks(nam
         if abs(truth) > 1e-9:
             assert hit == (truth < 0.0)
         assert exact == pytest.approx(truth, abs=1e-6) or (truth <= 0 and exact <= 1e-6)
-        d, _ = cm.signed_distances(q)
+        d, _ = cm.proxy_distances(q)
         assert d.min() <= max(exact, 0.0) + 1e-9  # the proxy is conservative
         assert d.min() >= truth - 2 * PROTRUSION - 1e-9  # and tight: each side sticks out ≤ PROTRUSION
 

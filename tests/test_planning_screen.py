@@ -6,7 +6,7 @@
 * ``Segments.reach`` (the first points screened before the rest) against the first contact of
   one batch of every screen point, written here;
 * ``ClearanceQP.proxy_distances`` (no Jacobians) against the distances of the model's
-  ``signed_distances``, and the Jacobians the optimizer keeps against finite differences.
+  ``proxy_distances``, and the Jacobians the optimizer keeps against finite differences.
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def test_proxy_distances_and_the_kept_jacobians():
     Qs = qp.positions(U)
     d = qp.proxy_distances(Qs)
     for m in (0, len(Qs) // 2, len(Qs) - 1):
-        np.testing.assert_array_equal(d[m], model.signed_distances(Qs[m])[0])
+        np.testing.assert_array_equal(d[m], model.proxy_distances(Qs[m])[0])
     qp.required(d)
     _, d_kept, J_kept = qp._candidates(U)
     kept = qp._cand

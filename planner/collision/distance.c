@@ -69,7 +69,6 @@ typedef struct {
     const double *hull_points;   /* × 3: the vertices of each mesh's convex hull, in the shape's frame */
     const int *exact_support;    /* E × 5: side a's supports a0 … a1 − 1, side b's b0 … b1 − 1, convex:
                                     1 when each side is one exact convex solid (a contact is provable) */
-    const double *sphere_reach;  /* S: ‖c_s − C‖ + r_s, C the centre of the ball holding its body's spheres */
 } Model;
 
 /* The workspace: offsets into one buffer of doubles. */
@@ -77,7 +76,7 @@ typedef struct {
     double *R, *p;   /* (n + 1) × 9, × 3: the frames T_j */
     double *w, *o;   /* n × 3: joint axis and origin in the base frame */
     double *c;       /* 3 × S: sphere centres, x then y then z */
-    double *Jc;      /* 3 n × S: ∂c/∂q_j of sphere s at Jc[(3 j + axis) S + s] */
+    double *Jc;      /* 3 n × S: ∂c/∂q_j of sphere s at Jc[(3 j + axis) S + s] (jacobian_row: at Jc[3 n s + 3 j + axis]) */
     double *solid;   /* K × 12: solid poses in the base frame */
     double *x;       /* 3 × S: a block's centres in a solid's frame */
     double *g;       /* 3 × S: a block's normals */
@@ -88,6 +87,8 @@ typedef struct {
     double *supp;    /* U × 12: support shapes' poses in the base frame */
     double *spts;    /* hull points in the base frame */
     double *sstamp;  /* U: 1 when the support's pose and points are placed for this q */
+    double *lin;     /* K × 4: a solid's φ and base-frame gradient at a ball centre (world_minimum) */
+    double *jstamp;  /* S: 1 when the sphere's point Jacobian is in Jc (jacobian_row's layout) */
 } Work;
 
 int cd_work_size(const Model *m)
@@ -95,7 +96,7 @@ int cd_work_size(const Model *m)
     int n = m->n, S = m->n_spheres, K = m->n_solids, C = m->n_clouds;
     int U = m->n_supports;
     return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C +
-           12 * U + 3 * m->supp_points[U] + U;
+           12 * U + 3 * m->supp_points[U] + U + 4 * K + S;
 }
 
 static Work layout(const Model *m, double *buf)
@@ -118,6 +119,8 @@ static Work layout(const Model *m, double *buf)
     w.supp = w.stamp + m->n_clouds;
     w.spts = w.supp + 12 * m->n_supports;
     w.sstamp = w.spts + 3 * m->supp_points[m->n_supports];
+    w.lin = w.sstamp + m->n_supports;
+    w.jstamp = w.lin + 4 * K;
     return w;
 }
 
@@ -670,90 +673,264 @@ int cd_distances(const Model *m, const double *q, int count, const int *idx, dou
     return 0;
 }
 
-#define BOUND_SLACK 1e-9 /* [m] a bound must beat the least so far by this (rounding) to skip */
+#define BOUND_SLACK 1e-9 /* [m] a bound must exceed the least so far by this (rounding) to skip */
 
-/* The least proxy distance of exact pair e, clipped at far: min(far, min_i d_i), with *arg the
-   first proxy pair i attaining it where that is below far (−1 otherwise). Broad phase on the
-   ball (C_a, R_a) that holds side a's spheres, every sphere s within reach_s = ‖c_s − C_a‖ + r_s
-   of C_a: for a world pair, d_i ≥ φ_k(C_a) − reach_s (φ_k is 1-Lipschitz); for a self pair,
-   d_i ≥ ‖c_s − C_b‖ − R_b − r_s, (C_b, R_b) the ball of side b. A block whose bound is ≥ far,
-   or a sphere whose bound is above min(least so far, far), is skipped (by BOUND_SLACK: the
-   rounding of the bound never skips a row that would count). */
-static double block_minimum(const Model *m, Work *w, int e, double far, int *arg)
+/* The minimizer found so far of one exact pair: its distance (the clip far before any), proxy
+   pair (−1: none) and unit normal g (base frame: ∇φ_k for a world pair, c_s − c_t normalized
+   for a self pair). */
+typedef struct {
+    double least;
+    int arg;
+    double g[3];
+} Best;
+
+/* Keep row (distance dist, normal g) when it is below the least so far, or equal to it and
+   earlier in proxy_pairs order (the first minimizer, whatever order the rows come in). */
+static inline void consider(Best *b, double dist, int row, const double *g)
 {
-    const int *B = m->exact_block + 5 * e;
-    const double *ball = m->exact_ball + 8 * e;
-    int S = m->n_spheres, a0 = B[1], a1 = B[2], b0 = B[3], b1 = B[4], row = m->exact_proxy[e];
-    int ja = m->sphere_joint[a0];
-    double least = far, Ca[3];
-    *arg = -1;
-    place(w->R + 9 * ja, w->p + 3 * ja, ball, Ca);
-    if (!B[0]) {
-        int nk = b1 - b0;
-        double phi[nk > 0 ? nk : 1], low = INFINITY;
-        for (int k = b0; k < b1; k++) {
-            const double *T = solid_frame(m, w, k);
-            double rel[3] = {Ca[0] - T[9], Ca[1] - T[10], Ca[2] - T[11]}, x[3];
-            mat_t_vec(T, rel, x);
-            phi[k - b0] = point_distance(m, k, x, NULL);
-            low = phi[k - b0] < low ? phi[k - b0] : low;
-        }
-        if (low - ball[3] >= far + BOUND_SLACK)
-            return far;
-        for (int s = a0; s < a1; s++)
-            for (int k = b0; k < b1; k++, row++) {
-                if (phi[k - b0] - m->sphere_reach[s] > least + BOUND_SLACK)
-                    continue;
-                double d = pair_distance(m, w, row, NULL, 0);
-                if (d < least) {
-                    least = d;
-                    *arg = row;
-                }
-            }
-        return least;
+    if (dist < b->least || (dist == b->least && b->arg >= 0 && row < b->arg)) {
+        b->least = dist;
+        b->arg = row;
+        b->g[0] = g[0];
+        b->g[1] = g[1];
+        b->g[2] = g[2];
     }
-    int count = b1 - b0, jb = m->sphere_joint[b0];
-    const double *cx = w->c, *cy = w->c + S, *cz = w->c + 2 * S, *rad = m->sphere_radius;
-    const double *bx = cx + b0, *by = cy + b0, *bz = cz + b0, *rb = rad + b0;
-    double Cb[3], *ds = w->phi;
-    place(w->R + 9 * jb, w->p + 3 * jb, ball + 4, Cb);
-    double gap[3] = {Ca[0] - Cb[0], Ca[1] - Cb[1], Ca[2] - Cb[2]};
-    if (sqrt(gap[0] * gap[0] + gap[1] * gap[1] + gap[2] * gap[2]) - ball[3] - ball[7] >= far + BOUND_SLACK)
-        return far;
-    for (int s = a0; s < a1; s++, row += count) {
-        double sx = cx[s], sy = cy[s], sz = cz[s], rs = rad[s];
-        double ux = sx - Cb[0], uy = sy - Cb[1], uz = sz - Cb[2];
-        if (sqrt(ux * ux + uy * uy + uz * uz) - ball[7] - rs > least + BOUND_SLACK)
-            continue;
-        for (int t = 0; t < count; t++) { /* as self_block (the same rounding) */
-            double vx = sx - bx[t], vy = sy - by[t], vz = sz - bz[t];
-            ds[t] = sqrt(vx * vx + vy * vy + vz * vz) - rs - rb[t];
-        }
-        for (int t = 0; t < count; t++)
-            if (ds[t] < least) {
-                least = ds[t];
-                *arg = row + t;
-            }
-    }
-    return least;
 }
 
-/* Per exact pair e (E of them): d[e] = min(far, the least proxy distance of its pairs),
-   arg[e] = the first proxy pair attaining it where that is below far (−1 otherwise) and, when
-   J, row e of J (E × n, column-major: J[j·E + e], zeroed by the caller) = that proxy pair's
-   Jacobian row (pair_distance; 0 where arg is −1). Returns 0, or −1 when q is not finite or
-   beyond MAX_MAGNITUDE. */
-int cd_pair_distances(const Model *m, const double *q, double far, double *d, double *J, int *arg, double *buf)
+/* φ_k and its unit gradient (solid frame) at the base-frame point (px, py, pz), x its solid-frame
+   coordinates: as world_block computes them (primitive_loop on one point: branch-free, the same
+   rounding; point_distance for a hull). */
+static inline double solid_point(const Model *m, int k, const double *T, double px, double py, double pz, double *x,
+                                 double *g)
 {
-    if (bad_q(m->n, q))
+    double rel[3] = {px - T[9], py - T[10], pz - T[11]}, phi;
+    x[0] = T[0] * rel[0] + T[3] * rel[1] + T[6] * rel[2];
+    x[1] = T[1] * rel[0] + T[4] * rel[1] + T[7] * rel[2];
+    x[2] = T[2] * rel[0] + T[5] * rel[1] + T[8] * rel[2];
+    if (m->solid_kind[k] == HULL)
+        return point_distance(m, k, x, g);
+    primitive_loop(m->solid_kind[k], m->solid_dims + 3 * k, 1, x, x + 1, x + 2, &phi, g, g + 1, g + 2, 1);
+    return phi;
+}
+
+/* World row: sphere s against solid k, d = φ_k(c_s) − r_s and the normal g in the base frame,
+   as pair_distance computes them (the same rounding). */
+static inline double world_row(const Model *m, const Work *w, int s, int k, double *g)
+{
+    int S = m->n_spheres;
+    const double *T = solid_frame(m, w, k);
+    double rel[3] = {w->c[s] - T[9], w->c[S + s] - T[10], w->c[2 * S + s] - T[11]}, x[3], gl[3];
+    mat_t_vec(T, rel, x);
+    double d = point_distance(m, k, x, gl) - m->sphere_radius[s];
+    mat_vec(T, gl, g);
+    return d;
+}
+
+/* The least proxy distance of world pair e (body spheres a0 … a1 − 1, solids b0 … b1 − 1),
+   clipped at far. φ_k is convex and g_k(C) a subgradient at the centre C of the ball (C, R)
+   holding the spheres, so φ_k(c_s) − r_s ≥ φ_k(C) + g_k·(c_s − C) − r_s (the supporting plane),
+   and φ_k ≥ φ_k(C) − R on the ball (1-Lipschitz). The block is skipped when the ball bound is
+   ≥ far; the row of least plane bound is evaluated first; every other row whose bound is above
+   the least so far is skipped. */
+static void world_minimum(const Model *m, Work *w, int e, const double *C, double radius, Best *best)
+{
+    const int *B = m->exact_block + 5 * e;
+    int S = m->n_spheres, a0 = B[1], na = B[2] - B[1], b0 = B[3], nk = B[4] - B[3], row0 = m->exact_proxy[e];
+    const double *cx = w->c + a0, *cy = w->c + S + a0, *cz = w->c + 2 * S + a0, *rad = m->sphere_radius + a0;
+    double low = INFINITY, far = best->least;
+    for (int k = b0; k < b0 + nk; k++) { /* lin[4 k …]: φ_k(C), then g_k(C) in the base frame */
+        const double *T = solid_frame(m, w, k);
+        double rel[3] = {C[0] - T[9], C[1] - T[10], C[2] - T[11]}, x[3], g[3], *L = w->lin + 4 * k;
+        mat_t_vec(T, rel, x);
+        L[0] = point_distance(m, k, x, g);
+        mat_vec(T, g, L + 1);
+        low = L[0] < low ? L[0] : low;
+    }
+    if (na * nk == 0 || low - radius >= far + BOUND_SLACK)
+        return;
+    double *bound = w->d + row0; /* the bound of sphere a0 + s against solid b0 + k at bound[k na + s] */
+    for (int k = 0; k < nk; k++) {
+        const double *L = w->lin + 4 * (b0 + k);
+        double base = L[0] - L[1] * C[0] - L[2] * C[1] - L[3] * C[2], *bk = bound + k * na;
+        for (int s = 0; s < na; s++)
+            bk[s] = base + L[1] * cx[s] + L[2] * cy[s] + L[3] * cz[s] - rad[s];
+    }
+    int first = 0;
+    for (int f = 1; f < na * nk; f++)
+        first = bound[f] < bound[first] ? f : first;
+    if (bound[first] >= far + BOUND_SLACK)
+        return;
+    for (int pass = 0; pass < 2; pass++)
+        for (int f = pass ? 0 : first; f < (pass ? na * nk : first + 1); f++) {
+            if (pass && (f == first || bound[f] > best->least + BOUND_SLACK))
+                continue;
+            int s = f % na, k = f / na;
+            double g[3], dist = world_row(m, w, a0 + s, b0 + k, g);
+            consider(best, dist, row0 + s * nk + k, g);
+        }
+}
+
+/* Self row (s, t): d = ‖c_s − c_t‖ − r_s − r_t (as self_block rounds it) and its unit normal g
+   (coincident centres: the base frame's z axis). */
+static inline double self_row(const Model *m, const Work *w, int s, int t, double *g)
+{
+    int S = m->n_spheres;
+    double vx = w->c[s] - w->c[t], vy = w->c[S + s] - w->c[S + t], vz = w->c[2 * S + s] - w->c[2 * S + t];
+    double r = sqrt(vx * vx + vy * vy + vz * vz), inv = 1.0 / (r > 0.0 ? r : 1.0);
+    g[0] = vx * inv;
+    g[1] = vy * inv;
+    g[2] = r > 0.0 ? vz * inv : 1.0;
+    return r - m->sphere_radius[s] - m->sphere_radius[t];
+}
+
+/* The least proxy distance of self pair e (spheres a0 … a1 − 1 against b0 … b1 − 1), clipped at
+   far. For any unit u, ‖c_s − c_t‖ ≥ u·(c_s − c_t), so d_st ≥ α_s − β_t with α_s = u·c_s − r_s and
+   β_t = u·c_t + r_t. The block is skipped when the balls (C_a, R_a), (C_b, R_b) holding the two
+   sides are ≥ far apart; with u along C_a − C_b, the pair (argmin α, argmax β) is evaluated
+   first; then u is the normal of that pair, and every pair whose bound α_s − β_t is above the
+   least so far is skipped (a whole row s when α_s − max β is). */
+static void self_minimum(const Model *m, Work *w, int e, const double *Ca, const double *ball, Best *best)
+{
+    const int *B = m->exact_block + 5 * e;
+    int S = m->n_spheres, a0 = B[1], a1 = B[2], b0 = B[3], count = B[4] - B[3], row0 = m->exact_proxy[e];
+    int jb = m->sphere_joint[b0];
+    const double *cx = w->c, *cy = w->c + S, *cz = w->c + 2 * S, *rad = m->sphere_radius;
+    double Cb[3], *alpha = w->phi, *beta = w->x, far = best->least;
+    place(w->R + 9 * jb, w->p + 3 * jb, ball + 4, Cb);
+    double u[3] = {Ca[0] - Cb[0], Ca[1] - Cb[1], Ca[2] - Cb[2]};
+    double dist = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+    if (a1 == a0 || count == 0 || dist - ball[3] - ball[7] >= far + BOUND_SLACK)
+        return;
+    int s0 = a0, t0 = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        double norm = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+        if (norm > 0.0) {
+            u[0] /= norm;
+            u[1] /= norm;
+            u[2] /= norm;
+        } else {
+            u[0] = u[1] = 0.0;
+            u[2] = 1.0;
+        }
+        for (int s = a0; s < a1; s++)
+            alpha[s] = u[0] * cx[s] + u[1] * cy[s] + u[2] * cz[s] - rad[s];
+        for (int t = 0; t < count; t++)
+            beta[t] = u[0] * cx[b0 + t] + u[1] * cy[b0 + t] + u[2] * cz[b0 + t] + rad[b0 + t];
+        if (pass)
+            break;
+        for (int s = a0 + 1; s < a1; s++)
+            s0 = alpha[s] < alpha[s0] ? s : s0;
+        for (int t = 1; t < count; t++)
+            t0 = beta[t] > beta[t0] ? t : t0;
+        double g[3], d0 = self_row(m, w, s0, b0 + t0, g);
+        consider(best, d0, row0 + (s0 - a0) * count + t0, g);
+        u[0] = cx[s0] - cx[b0 + t0];
+        u[1] = cy[s0] - cy[b0 + t0];
+        u[2] = cz[s0] - cz[b0 + t0];
+    }
+    double top = -INFINITY;
+    for (int t = 0; t < count; t++)
+        top = beta[t] > top ? beta[t] : top;
+    for (int s = a0; s < a1; s++) {
+        if (alpha[s] - top > best->least + BOUND_SLACK)
+            continue;
+        for (int t = 0; t < count; t++) {
+            if (alpha[s] - beta[t] > best->least + BOUND_SLACK)
+                continue;
+            double g[3], d = self_row(m, w, s, b0 + t, g);
+            consider(best, d, row0 + (s - a0) * count + t, g);
+        }
+    }
+}
+
+/* Row J[j·stride], j < n, of the Jacobian of proxy pair i with unit normal g: gᵀ J_c(s) (world),
+   gᵀ (J_c(s) − J_c(t)) (self: only the sphere on the higher joint moves in the columns between
+   the two joints; below both the pair moves rigidly). The point Jacobian of a sphere is computed
+   once per q (w->jstamp), as kinematics computes it. */
+static void jacobian_row(const Model *m, Work *w, int i, const double *g, double *J, long stride)
+{
+    int a = m->pair_a[i], b = m->pair_b[i], S = m->n_spheres, n = m->n;
+    int lo = 0, hi = m->sphere_joint[a], src = a;
+    double sign = 1.0;
+    if (m->pair_self[i]) {
+        int jb = m->sphere_joint[b];
+        if (jb > hi) {
+            lo = hi;
+            hi = jb;
+            src = b;
+            sign = -1.0;
+        } else {
+            lo = jb;
+        }
+    }
+    double *col = w->Jc + 3 * n * src; /* the columns of sphere src: col[3 j + axis] */
+    if (w->jstamp[src] == 0.0) {
+        double c[3] = {w->c[src], w->c[S + src], w->c[2 * S + src]};
+        for (int j = 0; j < m->sphere_joint[src]; j++) {
+            const double *wj = w->w + 3 * j, *oj = w->o + 3 * j;
+            double *cj = col + 3 * j;
+            if (m->revolute[j]) {
+                double r[3] = {c[0] - oj[0], c[1] - oj[1], c[2] - oj[2]};
+                cj[0] = wj[1] * r[2] - wj[2] * r[1];
+                cj[1] = wj[2] * r[0] - wj[0] * r[2];
+                cj[2] = wj[0] * r[1] - wj[1] * r[0];
+            } else {
+                cj[0] = wj[0];
+                cj[1] = wj[1];
+                cj[2] = wj[2];
+            }
+        }
+        w->jstamp[src] = 1.0;
+    }
+    for (int j = lo; j < hi; j++)
+        J[j * stride] = sign * (g[0] * col[3 * j] + g[1] * col[3 * j + 1] + g[2] * col[3 * j + 2]);
+}
+
+/* The arguments of cd_signed_distances (one pointer from Python: its fields are set once). */
+typedef struct {
+    const double *q; /* n: the configuration */
+    double far;      /* the clip [m] (inf: none) */
+    int count;       /* the rows: idx[0 … count − 1], or all E in order when idx is NULL */
+    const int *idx;
+    double *d;   /* count: the distances */
+    double *J;   /* count × n, column-major (J[j·count + r]), zeroed here; NULL: not wanted */
+    int *arg;    /* count: the minimizers */
+    double *buf; /* the workspace (cd_work_size) */
+} Call;
+
+/* Per exact pair: the clipped proxy minimum and its minimizer's Jacobian row, for the exact
+   pairs of the call's rows. d[r] = min(far, the least proxy distance of pair e = idx[r]) (every
+   proxy pair that could attain it is evaluated: the bounds of world_minimum and
+   self_minimum), arg[r] = the first proxy pair attaining it where that is below far (−1
+   otherwise), and, when J, row r of J = that proxy pair's Jacobian row (0 where arg is −1).
+   Returns 0, or −1 when q is not finite or beyond MAX_MAGNITUDE. */
+int cd_signed_distances(const Model *m, const Call *c)
+{
+    if (bad_q(m->n, c->q))
         return -1;
-    Work w = layout(m, buf);
-    int E = m->n_exact;
-    kinematics(m, q, &w, 0, 0);
-    for (int e = 0; e < E; e++) {
-        d[e] = block_minimum(m, &w, e, far, arg + e);
-        if (J && arg[e] >= 0)
-            pair_distance(m, &w, arg[e], J + e, E);
+    Work w = layout(m, c->buf);
+    int rows = c->idx ? c->count : m->n_exact;
+    kinematics(m, c->q, &w, 0, 0);
+    if (c->J) {
+        memset(c->J, 0, (size_t)rows * m->n * sizeof(double));
+        memset(w.jstamp, 0, (size_t)m->n_spheres * sizeof(double));
+    }
+    for (int r = 0; r < rows; r++) {
+        int e = c->idx ? c->idx[r] : r;
+        const int *B = m->exact_block + 5 * e;
+        const double *ball = m->exact_ball + 8 * e;
+        int ja = m->sphere_joint[B[1]];
+        double Ca[3];
+        Best best = {c->far, -1, {0.0, 0.0, 0.0}};
+        place(w.R + 9 * ja, w.p + 3 * ja, ball, Ca);
+        if (B[0])
+            self_minimum(m, &w, e, Ca, ball, &best);
+        else
+            world_minimum(m, &w, e, Ca, ball[3], &best);
+        c->d[r] = best.least;
+        c->arg[r] = best.arg;
+        if (c->J && best.arg >= 0)
+            jacobian_row(m, &w, best.arg, best.g, c->J + r, rows);
     }
     return 0;
 }

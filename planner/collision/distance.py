@@ -63,7 +63,6 @@ from planner.errors import InvalidInput
 
 __all__ = [
     "KIND_CODES",
-    "FAR",
     "PROOF_TOL",
     "Solid",
     "Layout",
@@ -73,7 +72,7 @@ __all__ = [
     "cloud",
     "point_distances",
     "kinematics",
-    "signed_distances",
+    "proxy_distances",
     "pair_distances",
     "pair_minima",
     "screen",
@@ -87,11 +86,6 @@ _LIBRARY: list = []  # [] before the first attempt, then [CDLL or None]
 
 #: The codes of the solid kinds in the kernel.
 KIND_CODES = {"box": 0, "sphere": 1, "cylinder": 2, "capsule": 3, "hull": 4}
-
-#: [m] the default clip of :func:`pair_distances`: an exact pair's proxy distance is reported
-#: as min(d, FAR), its Jacobian row 0 beyond (the pairs an optimizer or a damper acts on are
-#: nearer than this); the kernel skips the blocks and spheres whose bound is at least FAR.
-FAR = 0.3
 
 #: [m] a witness point proves a contact when its signed distance is below margin − PROOF_TOL
 #: (a band wider than coal's GJK tolerance, so that the proof and coal never disagree).
@@ -260,15 +254,6 @@ def _sphere_balls(layout, own: int, a0: int, a1: int, b0: int, b1: int) -> list[
     return _enclosing(c[a0:a1], r[a0:a1]) + side_b
 
 
-def _sphere_reach(layout, blocks: np.ndarray) -> np.ndarray:
-    """Return ‖c_s − C‖ + r_s (S,) [m]: C the centre of the ball holding side a of the block of s."""
-    c, r = layout.sphere_center, layout.sphere_radius
-    reach = r.copy()  # a sphere in no block: its own radius (never read)
-    for row, (_, a0, a1, _, _) in zip(layout.exact_ball, blocks.tolist(), strict=True):
-        reach[a0:a1] = np.linalg.norm(c[a0:a1] - row[:3], axis=1) + r[a0:a1]
-    return np.ascontiguousarray(reach)
-
-
 def _hull_vertices(solid: Solid) -> np.ndarray:
     """Return the vertices (m, 3) of a hull solid's triangles (none for a primitive)."""
     if solid.kind != "hull":
@@ -330,7 +315,22 @@ class _Model(ctypes.Structure):
         ("supp_points", _p),
         ("hull_points", _p),
         ("exact_support", _p),
-        ("sphere_reach", _p),
+    ]
+
+
+class _Call(ctypes.Structure):
+    """The C ``Call`` of distance.c: the arguments of ``cd_signed_distances``."""
+
+    _p = ctypes.c_void_p
+    _fields_ = [
+        ("q", _p),
+        ("far", ctypes.c_double),
+        ("count", ctypes.c_int),
+        ("idx", _p),
+        ("d", _p),
+        ("J", _p),
+        ("arg", _p),
+        ("buf", _p),
     ]
 
 
@@ -449,7 +449,6 @@ class Layout:
         self.supp_points = _ints(np.cumsum([0] + [len(c) for c in corners]))
         self.hull_points = _floats(np.vstack([np.zeros((0, 3)), *corners]), 3)
         self.exact_support = _ints(np.asarray(sides, dtype=np.int64).reshape(-1, 5))
-        self.sphere_reach = _sphere_reach(self, blocks)
         self.n_pairs = int(pairs.shape[0])
         self.n_exact = len(blocks)
         self.struct = _Model(
@@ -496,7 +495,6 @@ class Layout:
             self.supp_points.ctypes.data,
             self.hull_points.ctypes.data,
             self.exact_support.ctypes.data,
-            self.sphere_reach.ctypes.data,
         )
 
 
@@ -665,7 +663,7 @@ def _solid_frames(layout: Layout, R: np.ndarray, p: np.ndarray) -> tuple[np.ndar
     return Rk, pk
 
 
-def signed_distances(layout: Layout, q: np.ndarray, idx: np.ndarray | None = None, *, jacobian: bool = True):
+def proxy_distances(layout: Layout, q: np.ndarray, idx: np.ndarray | None = None, *, jacobian: bool = True):
     """Proxy distances d (m,) [m] and Jacobian J (m, n) (None without ``jacobian``) at q (n,).
 
     ``idx`` selects proxy pairs (default: all P, in order). NumPy reference of ``cd_distances``;
@@ -698,16 +696,16 @@ def signed_distances(layout: Layout, q: np.ndarray, idx: np.ndarray | None = Non
     return d, np.asfortranarray(J)
 
 
-def pair_distances(layout: Layout, q: np.ndarray, *, far: float = FAR, jacobian: bool = True):
+def pair_distances(layout: Layout, q: np.ndarray, *, far: float = np.inf, jacobian: bool = True):
     """Per exact pair: the clipped proxy distance d (E,) [m], its Jacobian J (E, n), its proxy pair (E,).
 
     d_e = min(far, min over the proxy pairs i of exact pair e of d_i); i_e the first (lowest) i
     attaining it where that is below ``far``, else −1; J row e = row i_e of
-    :func:`signed_distances` (0 where i_e = −1; J is None without ``jacobian``). NumPy
-    reference of ``cd_pair_distances`` (which skips, by bounds, the rows that cannot count);
-    J is column-major.
+    :func:`proxy_distances` (0 where i_e = −1; J is None without ``jacobian``). NumPy
+    reference of ``cd_signed_distances`` (which skips, by bounds, the rows that cannot attain
+    the minimum); J is column-major.
     """
-    d_all, J_all = signed_distances(layout, q, jacobian=jacobian)
+    d_all, J_all = proxy_distances(layout, q, jacobian=jacobian)
     starts = layout.exact_proxy
     E = layout.n_exact
     arg = np.full(E, -1, dtype=np.int64)
@@ -889,7 +887,7 @@ def _frames(layout: Layout, q: np.ndarray):
 
 
 def _proxy_minima(layout: Layout, q: np.ndarray) -> np.ndarray:
-    d, _ = signed_distances(layout, q, jacobian=False)
+    d, _ = proxy_distances(layout, q, jacobian=False)
     starts = layout.exact_proxy
     return np.array([d[s:e].min() if e > s else np.inf for s, e in zip(starts[:-1], starts[1:], strict=True)])
 
@@ -957,8 +955,8 @@ def library():
             lib.cd_work_size.restype = i32
             lib.cd_distances.argtypes = [ptr, ptr, i32, ptr, ptr, ptr, ptr]
             lib.cd_distances.restype = i32
-            lib.cd_pair_distances.argtypes = [ptr, ptr, dbl, ptr, ptr, ptr, ptr]
-            lib.cd_pair_distances.restype = i32
+            lib.cd_signed_distances.argtypes = [ptr, ptr]
+            lib.cd_signed_distances.restype = i32
             lib.cd_pair_minima.argtypes = [ptr, ptr, dbl, ptr, ptr]
             lib.cd_pair_minima.restype = i32
             lib.cd_screen.argtypes = [ptr, ptr, dbl, ptr, ptr, ptr, ptr]
@@ -985,6 +983,10 @@ class Kernel:
         self._cand = np.zeros(max(layout.n_exact, 1), dtype=np.int32)
         self._low = np.zeros(max(layout.n_exact, 1))
         self._count = np.zeros(1, dtype=np.int32)
+        self._q = np.zeros(layout.n)
+        self._call = _Call(q=self._q.ctypes.data, far=np.inf, buf=self._work.ctypes.data)
+        self._call_ref = ctypes.byref(self._call)
+        self._rows: tuple | None = None  # (row count, output buffers, the address of J's)
 
     @staticmethod
     def _bad(q: np.ndarray) -> bool:
@@ -995,7 +997,7 @@ class Kernel:
         layout = self.layout
         m = layout.n_pairs if idx is None else len(idx)
         if self.lib is None:
-            return None if self._bad(q) else signed_distances(layout, q, idx, jacobian=jacobian)
+            return None if self._bad(q) else proxy_distances(layout, q, idx, jacobian=jacobian)
         d = np.empty(m)
         J = np.zeros((m, layout.n), order="F") if jacobian else None
         code = self.lib.cd_distances(
@@ -1010,27 +1012,47 @@ class Kernel:
         return None if code < 0 else (d, J)
 
     def pair_distances(self, q: np.ndarray, far: float, *, jacobian: bool = True):
-        """(d (E,), J (E, n) or None, proxy pair (E,) int) of :func:`pair_distances`, or None for a bad q.
+        """(d (E,), J (E, n) or None, proxy pair (E,) int) of :func:`pair_distances`, or None for a bad q."""
+        return self.exact_distances(q, far, jacobian=jacobian, index=True)
 
-        The kernel writes into buffers kept with the kernel (their addresses taken once); the
-        caller gets copies.
+    def exact_distances(
+        self,
+        q: np.ndarray,
+        far: float,
+        idx: np.ndarray | None = None,
+        *,
+        jacobian: bool = True,
+        index: bool = False,
+    ):
+        """(d, J or None, proxy pair or None) of :func:`pair_distances` for the exact pairs ``idx``.
+
+        ``idx``: an int32 array of exact pair indices (None: all E, in order); the rows come in
+        its order; the proxy pairs (int64) only with ``index``. None for a bad q. The compiled
+        path copies q into a buffer and writes into buffers kept with the kernel (their
+        addresses taken once per row count); the caller gets copies.
         """
         layout = self.layout
         if self.lib is None:
-            return None if self._bad(q) else pair_distances(layout, q, far=far, jacobian=jacobian)
-        if not hasattr(self, "_pd"):
-            E = layout.n_exact
-            bufs = (np.empty(E), np.zeros((E, layout.n), order="F"), np.empty(E, dtype=np.int32))
-            self._pd = (bufs, tuple(b.ctypes.data for b in bufs), self._work.ctypes.data)
-        (d, J, arg), (pd, pJ, parg), work = self._pd
-        if jacobian:
-            J[:] = 0.0
-        code = self.lib.cd_pair_distances(
-            self._ref, q.ctypes.data, far, pd, pJ if jacobian else None, parg, work
-        )
-        if code < 0:
+            if self._bad(q):
+                return None
+            d, J, arg = pair_distances(layout, q, far=far, jacobian=jacobian)
+            if idx is not None:
+                d, arg, J = d[idx], arg[idx], (None if J is None else np.asfortranarray(J[idx]))
+            return d, J, (arg if index else None)
+        m = layout.n_exact if idx is None else len(idx)
+        call = self._call
+        if self._rows is None or self._rows[0] != m:
+            bufs = (np.empty(m), np.empty((m, layout.n), order="F"), np.empty(m, dtype=np.int32))
+            self._rows = (m, bufs, bufs[1].ctypes.data)
+            call.count, call.d, call.arg = m, bufs[0].ctypes.data, bufs[2].ctypes.data
+        _, (d, J, arg), at_J = self._rows
+        self._q[:] = q
+        call.far = far
+        call.idx = None if idx is None else idx.ctypes.data
+        call.J = at_J if jacobian else None
+        if self.lib.cd_signed_distances(self._ref, self._call_ref) < 0:
             return None
-        return d.copy(), (J.copy(order="F") if jacobian else None), arg.astype(np.int64)
+        return d.copy(), (J.copy(order="F") if jacobian else None), (arg.astype(np.int64) if index else None)
 
     def minima(self, q: np.ndarray, threshold: float = -np.inf) -> np.ndarray | None:
         """Return the lower bounds of :func:`pair_minima` (E,), or None for a bad q."""

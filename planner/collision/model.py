@@ -8,10 +8,10 @@ One model, two views of the same pairs (see ``docs/collision.md``, "Distances"):
   every verdict: :meth:`~CollisionModel.in_collision`, :meth:`~CollisionModel.clearance`,
   :meth:`~CollisionModel.pair_lower_bounds`;
 * the **proxy pairs** (:attr:`CollisionModel.proxy_pairs`): for each exact pair, every sphere of
-  its body against every shape of the object (or every sphere of the other body). Smooth signed
-  distances with their exact Jacobians for optimization (:meth:`~CollisionModel.signed_distances`);
-  their minimum per exact pair, clipped at 0.3 m, with the minimizer's row
-  (:meth:`~CollisionModel.pair_distances`, one row per exact pair, the far ones skipped).
+  its body against every shape of the object (or every sphere of the other body): smooth signed
+  distances with their exact Jacobians (:meth:`~CollisionModel.proxy_distances`, one row per
+  proxy pair). :meth:`~CollisionModel.signed_distances` gives one row per exact pair: the least
+  of its proxy distances and the minimizer's Jacobian row (optionally clipped at ``far``).
 
 Because the proxy spheres contain the exact shapes, a proxy distance never exceeds the exact
 distance of its pair where it is positive: an exact pair whose proxy minimum is ≥ the margin is
@@ -117,7 +117,7 @@ class CollisionModel:
         then self pairs (in :meth:`ArmGeometry.self_pairs` order).
     proxy_pairs : tuple of ProxyPair
         The proxy pairs, grouped by exact pair in the same order: the rows of
-        :meth:`signed_distances`.
+        :meth:`proxy_distances`.
     kernel : planner.collision.distance.Kernel
         The compiled proxy distances (or their NumPy reference without a compiler).
     exact : planner.collision.exact.ExactModel
@@ -288,14 +288,15 @@ class CollisionModel:
         as_vector(q, self.arm.n, "q", bound=MAX_MAGNITUDE)
         raise InvalidInput(f"q: expected finite joint values within ±{MAX_MAGNITUDE:g}, got {q.tolist()}")
 
-    def _pair_index(self, pairs) -> np.ndarray:
-        P = len(self.proxy_pairs)
+    @staticmethod
+    def _index(pairs, count: int, what: str) -> np.ndarray:
+        """Return ``pairs`` as an int32 array of indices 0 … count − 1 (of exact or proxy pairs)."""
         idx = np.asarray(pairs)
         if idx.ndim != 1 or not (idx.size == 0 or np.issubdtype(idx.dtype, np.integer)):
-            raise InvalidInput(f"pairs: expected a 1-D array of proxy pair indices, got {show(pairs)}")
-        if idx.size and (int(idx.min()) < 0 or int(idx.max()) >= P):
+            raise InvalidInput(f"pairs: expected a 1-D array of {what} indices, got {show(pairs)}")
+        if idx.size and (int(idx.min()) < 0 or int(idx.max()) >= count):
             raise InvalidInput(
-                f"pairs: expected indices 0 … {P - 1} of proxy_pairs, got {int(idx.min())} … {int(idx.max())}"
+                f"pairs: expected {what} indices 0 … {count - 1}, got {int(idx.min())} … {int(idx.max())}"
             )
         return np.ascontiguousarray(idx, dtype=np.int32)
 
@@ -395,13 +396,71 @@ class CollisionModel:
         return low
 
     # -- proxy ----------------------------------------------------------------------------------
-    def signed_distances(self, q, *, pairs=None) -> tuple[np.ndarray, np.ndarray]:
-        """Proxy signed distances d [m] and their Jacobian J = ∂d/∂q at q (n,) [rad].
+    def signed_distances(
+        self, q, *, far: float = np.inf, pairs=None, return_index: bool = False
+    ) -> tuple[np.ndarray, ...]:
+        """Per exact pair, its proxy signed distance d_e [m] and Jacobian row ∂d_e/∂q, at q (n,) [rad].
+
+        d_e = min(far, min_i d_i) over the proxy pairs i of exact pair e (:attr:`pairs`, its
+        ``proxy`` range; d_i the rows of :meth:`proxy_distances`): the least signed distance
+        between the body's spheres and the object's solids (or the other body's spheres),
+        negative where they overlap. Where it is positive it is a lower bound on the exact
+        pair's distance (the spheres contain the shapes). Row e of J is the row of the
+        minimizing proxy pair i_e, the first in :attr:`proxy_pairs` order on a tie, and 0 where
+        d_e = far (the clip is constant there). Exact wherever the minimizer is unique and
+        d_e < far. At a tie d_e is not differentiable: its one-sided derivative along δq is the
+        least of the tied rows' ∂d_i/∂q · δq, never above the returned row's.
+
+        One row per exact pair (E: 98 … 252 for the MotionBenchMaker Panda, against 3,405 …
+        5,197 proxy pairs), as Drake's ``ComputeSignedDistancePairwiseClosestPoints`` and pink
+        give one per collision pair. The kernel evaluates only the proxy pairs that can attain
+        the minimum (bounds from the ball holding each side's spheres: the supporting plane of
+        the convex φ at its centre, the distance between the balls), then the minimizer's row;
+        the result is the same as the minimum over every row of :meth:`proxy_distances`.
+
+        Parameters
+        ----------
+        q : array (n,)
+        far : float
+            The clip [m]: 0 < far ≤ MAX_LENGTH, or ``inf`` (the default: no clip, every pair's
+            own distance and row, as the name promises). A finite ``far`` (like Drake's
+            ``max_distance``) is faster: an exact pair whose balls are ≥ far apart costs one
+            ball test and gets d_e = far, J row 0. Keep it above the margin an optimizer or
+            damper acts on.
+        pairs : array of int, optional
+            Exact pair indices (into :attr:`pairs`); the rows come in this order.
+        return_index : bool
+            Also return i_e, int (E,) (or (len(pairs),)): the index in :attr:`proxy_pairs` of
+            each minimizer (−1 where d_e = far, or for an exact pair without proxy pairs).
+
+        Returns
+        -------
+        d : ndarray (E,) or (len(pairs),)
+            In the order of :attr:`pairs` (or of ``pairs``) [m].
+        J : ndarray (E, n) or (len(pairs), n)
+            ∂d/∂q [m/rad]; column-major (Fortran order).
+        index : ndarray of int
+            Only with ``return_index``.
+        """
+        q = self._q(q)
+        if not (type(far) is float and (far == np.inf or 0.0 < far <= MAX_LENGTH)):
+            unclipped = isinstance(far, (int, float, np.floating)) and far == np.inf
+            far = np.inf if unclipped else check_positive(far, "far [m]", max=MAX_LENGTH)
+        idx = None if pairs is None else self._index(pairs, len(self.pairs), "exact pair")
+        res = self.kernel.exact_distances(q, float(far), idx, index=bool(return_index))
+        if res is None:
+            self._refuse(q)
+        return res if return_index else res[:2]
+
+    def proxy_distances(self, q, *, pairs=None) -> tuple[np.ndarray, np.ndarray]:
+        """Every proxy pair's signed distance d [m] and Jacobian J = ∂d/∂q at q (n,) [rad].
 
         World pair (sphere s, solid k): d = φ_k(c_s) − r_s; self pair: d = ‖c_s − c_t‖ − r_s − r_t
         (negative inside); J rows nᵀ J_c(s) and nᵀ (J_c(s) − J_c(t)), n the unit normal
         (:mod:`planner.collision.distance` gives the equations and the one-sided choices where d
-        is not differentiable).
+        is not differentiable). The rows of :attr:`proxy_pairs`, P of them: what a smooth
+        optimizer that keeps its own active set of sphere pairs needs (:meth:`signed_distances`
+        gives the least of them per exact pair).
 
         Parameters
         ----------
@@ -416,68 +475,16 @@ class CollisionModel:
             Column-major (Fortran order: the kernel writes each column of a block contiguously).
         """
         q = self._q(q)
-        idx = None if pairs is None else self._pair_index(pairs)
+        idx = None if pairs is None else self._index(pairs, len(self.proxy_pairs), "proxy pair")
         res = self.kernel.distances(q, idx)
         if res is None:
             self._refuse(q)
         return res
 
-    def pair_distances(
-        self, q, *, far: float = distance.FAR, jacobian: bool = True, return_index: bool = False
-    ) -> tuple:
-        """Per exact pair, the proxy distance clipped at ``far`` and its Jacobian row, at q (n,) [rad].
-
-        d_e = min(far, min_i d_i) over the proxy pairs i of exact pair e (:attr:`pairs`, its
-        ``proxy`` range; d_i as in :meth:`signed_distances`): the least distance between the
-        body's spheres and the object's solids (or the other body's spheres), clipped. Where it
-        is positive it is a lower bound on the exact pair's distance (and so is the clip, as
-        min(d_e, far) ≤ d_e). Row e of J = ∂d_e/∂q is the row of the minimizing proxy pair i_e,
-        the first in :attr:`proxy_pairs` order on a tie, and 0 where d_e = far (the clip is
-        constant there). Exact wherever the minimizer is unique and d_e < far. At a tie d_e is
-        not differentiable: its one-sided derivative along δq is the least of the tied rows'
-        ∂d_i/∂q · δq, never above the returned row's.
-
-        One row per exact pair (E: 98 … 252 for the MotionBenchMaker Panda, against 3,405 …
-        5,197 proxy pairs). The kernel evaluates only the proxy pairs that can count: an exact
-        pair whose bounding balls are ≥ far apart is skipped, and so is a sphere whose bound
-        (from the ball holding the other side, φ being 1-Lipschitz) is above the least distance
-        found so far; then it computes the Jacobian row of each minimizer alone.
-
-        Parameters
-        ----------
-        q : array (n,)
-        far : float
-            The clip [m], 0 < far ≤ MAX_LENGTH or ``inf`` (no clip); default
-            :data:`planner.collision.distance.FAR` = 0.3 m. Keep it above the margin an
-            optimizer or damper acts on.
-        jacobian : bool
-            False: J is None.
-        return_index : bool
-            Also return i_e (E,) int, the index in :attr:`proxy_pairs` of each minimizer (−1
-            where d_e = far, or for an exact pair without proxy pairs).
-
-        Returns
-        -------
-        d : ndarray (E,)
-            In the order of :attr:`pairs` [m].
-        J : ndarray (E, n) or None
-            Column-major (Fortran order).
-        index : ndarray (E,) int
-            Only with ``return_index``.
-        """
-        q = self._q(q)
-        unclipped = isinstance(far, (int, float, np.floating)) and far == np.inf
-        if far is not distance.FAR and not unclipped:
-            far = check_positive(far, "far [m]", max=MAX_LENGTH)
-        res = self.kernel.pair_distances(q, float(far), jacobian=bool(jacobian))
-        if res is None:
-            self._refuse(q)
-        return res if return_index else res[:2]
-
     def casadi_function(self, *, name: str = "proxy_distances"):
         """Return a ``casadi.Function`` d(q): (n, 1) → (P, 1), with its exact Jacobian (P, n).
 
-        A ``casadi.Callback`` that calls :meth:`signed_distances`; its Jacobian is a second
+        A ``casadi.Callback`` that calls :meth:`proxy_distances`; its Jacobian is a second
         callback returning J. Use it in an ``nlpsol`` built with MX; the second derivatives are
         not provided: IPOPT needs ``hessian_approximation = "limited-memory"``. The model keeps a
         reference to the callbacks (they must outlive the solver).
@@ -511,7 +518,7 @@ def _distance_callback(model: CollisionModel, name: str):
 
     def values(arg) -> tuple[np.ndarray, np.ndarray]:
         q = np.ascontiguousarray(np.asarray(arg, dtype=float).ravel())
-        return model.signed_distances(q)
+        return model.proxy_distances(q)
 
     class Jacobian(ca.Callback):
         def __init__(self, name: str, opts: dict):

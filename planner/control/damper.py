@@ -259,7 +259,7 @@ class Damper:
         """(d, J) of the proxy pairs ``idx`` at q (a checked, contiguous float (n,))."""
         out = self.kernel.distances(q, idx.astype(np.int32))
         if out is None:  # not finite or beyond the bound: the public method says why
-            self.model.signed_distances(q, pairs=idx)
+            self.model.proxy_distances(q, pairs=idx)
             raise InvalidInput(f"q: the collision model refused {q.tolist()}")
         d, J = out
         self.evaluations += idx.size

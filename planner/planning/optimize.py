@@ -15,7 +15,7 @@ so a clearance row at any sample s costs nothing more than at a knot. The proble
                 d_p(q(s_m)) ≥ b_{m,p}                            (proxy clearance at the samples)
 
 with s_m the knots and ``sub`` − 1 points inside each interval, d_p the proxy signed distances
-(:meth:`CollisionModel.signed_distances`, exact Jacobians) and the required clearance
+(:meth:`CollisionModel.proxy_distances`, exact Jacobians) and the required clearance
 b_{m,p} = min(c, d_p(seed at s_m) − slack): the clearance c asked of the optimizer, relaxed
 to what the seed itself has wherever that is less (pairs already close at the start or goal,
 where the proxy may be in contact although the exact model is free, and edges the exact model
@@ -185,7 +185,7 @@ class ClearanceQP:
         C = len(self.pair_of) if pairs is None else len(pairs)
         d, J = np.empty((len(Qs), C)), np.empty((len(Qs), C, self.n))
         for m, q in enumerate(Qs):
-            d[m], J[m] = self.model.signed_distances(np.ascontiguousarray(q), pairs=pairs)
+            d[m], J[m] = self.model.proxy_distances(np.ascontiguousarray(q), pairs=pairs)
         return Qs, d, J
 
     def _select(self, cand: np.ndarray | None) -> None:
@@ -214,7 +214,7 @@ class ClearanceQP:
         d = np.empty((len(Qs), len(self.pair_of)))
         for m, q in enumerate(Qs):
             res = kernel.distances(np.ascontiguousarray(q), jacobian=False)
-            d[m] = self.model.signed_distances(q)[0] if res is None else res[0]  # None: it raises
+            d[m] = self.model.proxy_distances(q)[0] if res is None else res[0]  # None: it raises
         return d
 
     def required(self, d_seed: np.ndarray) -> None:

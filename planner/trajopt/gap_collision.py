@@ -216,7 +216,7 @@ class HandClearanceQP:
     def distances(self, u: np.ndarray, pairs=None):
         """Return (q (M, n), d (M, C), J (M, C, n)) of the proxy pairs ``pairs`` (None: all)."""
         Q = self.positions(u)
-        out = [self.model.signed_distances(np.ascontiguousarray(q), pairs=pairs) for q in Q]
+        out = [self.model.proxy_distances(np.ascontiguousarray(q), pairs=pairs) for q in Q]
         return Q, np.stack([o[0] for o in out]), np.stack([o[1] for o in out])
 
     def set_floor(self, u_seed: np.ndarray) -> None:
@@ -236,7 +236,7 @@ class HandClearanceQP:
         assert self.floor is not None
         Phi = sample_basis(self.K, s_new)
         Q = self.q0 + Phi @ u_seed.reshape(self.N, self.n)
-        d = np.stack([self.model.signed_distances(np.ascontiguousarray(q))[0] for q in Q])
+        d = np.stack([self.model.proxy_distances(np.ascontiguousarray(q))[0] for q in Q])
         self.s, self.Phi = np.concatenate([self.s, s_new]), np.vstack([self.Phi, Phi])
         self.floor = np.vstack([self.floor, np.minimum(self.clearance, d - self.slack + raise_by)])
 
