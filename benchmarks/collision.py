@@ -5,10 +5,11 @@
 For the first scene of each of the 7 scenarios (tests/data/mbm), the same seeded random in-limit
 configurations go through every method, in the same run:
 
-* ours: ``signed_distances`` (d and J of every proxy pair; with the arm's own proxy and with the
-  59 spheres of panda_spherized.urdf, the sphere count a tight proxy has), ``pair_distances``
-  (d and J of every exact pair, clipped at 0.3 m; own proxy and 59 spheres), ``in_collision``,
-  ``in_collision_batch`` (configurations per second), ``clearance`` and ``pair_lower_bounds``;
+* ours: ``signed_distances`` (d and J of every exact pair, unclipped, the default; and with
+  ``far=0.3``), with the arm's own proxy and with the 59 spheres of panda_spherized.urdf (the
+  sphere count a tight proxy has), ``proxy_distances`` (d and J of every proxy pair),
+  ``in_collision``, ``in_collision_batch`` (configurations per second), ``clearance`` and
+  ``pair_lower_bounds``;
 * Pinocchio + coal on the same exact pairs: ``computeDistances`` with the meshes as BVHs and with
   each mesh's convex hull (``coal.Convex``), and ``computeCollisions`` (stop at the first
   contact) on the meshes, the check ``in_collision`` answers;
@@ -193,12 +194,15 @@ def bench(scenario: str, configs: int, batch: int, seed: int) -> dict:
     row["P own"], row["P 59"] = len(cm.proxy_pairs), len(cs.proxy_pairs)
     for m in (cm, cs):  # warm up (first calls load libraries)
         m.signed_distances(Q[0])
+        m.proxy_distances(Q[0])
         m.in_collision(Q[0])
     row["sd own"] = median_us(cm.signed_distances, Q, "sd own")
     row["sd 59"] = median_us(cs.signed_distances, Q, "sd 59")
-    row["pd own"] = median_us(cm.pair_distances, Q, "pd own")
-    row["pd 59"] = median_us(cs.pair_distances, Q, "pd 59")
-    row["pd far"] = float(np.mean([np.mean(cm.pair_distances(q)[0] >= 0.3) for q in Q[:200]]))
+    row["far own"] = median_us(lambda q: cm.signed_distances(q, far=0.3), Q, "far own")
+    row["far 59"] = median_us(lambda q: cs.signed_distances(q, far=0.3), Q, "far 59")
+    row["pd own"] = median_us(cm.proxy_distances, Q, "pd own")
+    row["pd 59"] = median_us(cs.proxy_distances, Q, "pd 59")
+    row["clipped"] = float(np.mean([np.mean(cm.signed_distances(q, far=0.3)[0] >= 0.3) for q in Q[:200]]))
     row["in_collision"] = median_us(cm.in_collision, Q, "in_collision")
     w0, c0 = time.perf_counter(), time.thread_time()
     verdicts = cm.in_collision_batch(QB)
@@ -252,15 +256,17 @@ def main() -> None:
         f"ran on the first {max(50, args.configs // 10)} configurations.",
         "",
         "| scenario | objects | exact pairs | proxy pairs (own / 59) | signed_distances own "
-        "| signed_distances 59 | pair_distances own | pair_distances 59 | clipped | in_collision "
-        "| batch [1/s] | clearance | pair_lower_bounds | in collision | agrees with coal |",
-        "| --- " + "| ---: " * 14 + "|",
+        "| signed_distances 59 | far=0.3 own | far=0.3 59 | clipped | proxy_distances own "
+        "| proxy_distances 59 | in_collision | batch [1/s] | clearance | pair_lower_bounds "
+        "| in collision | agrees with coal |",
+        "| --- " + "| ---: " * 16 + "|",
     ]
     for r in rows:
         lines.append(
             f"| {r['scenario']} | {r['objects']} | {r['exact pairs']} | {r['P own']} / {r['P 59']} | "
-            f"{r['sd own']:.1f} | {r['sd 59']:.1f} | {r['pd own']:.1f} | {r['pd 59']:.1f} | "
-            f"{100 * r['pd far']:.0f} % | {r['in_collision']:.1f} | {r['batch /s']:,.0f} | "
+            f"{r['sd own']:.1f} | {r['sd 59']:.1f} | {r['far own']:.1f} | {r['far 59']:.1f} | "
+            f"{100 * r['clipped']:.0f} % | {r['pd own']:.1f} | {r['pd 59']:.1f} | "
+            f"{r['in_collision']:.1f} | {r['batch /s']:,.0f} | "
             f"{r['clearance']:.0f} | {r['lower bounds']:.0f} | {100 * r['in collision']:.0f} % | "
             f"{r['agree']} |"
         )
@@ -268,7 +274,8 @@ def main() -> None:
         "",
         "Peers on the same exact pairs and configurations (Pinocchio 4.1 + coal 3.0; medians per call [µs]; "
         "ratio = peer / ours: `computeDistances` against `clearance`, `computeCollisions` against "
-        "`in_collision`, the distance-and-Jacobian codes against `signed_distances` with 59 spheres):",
+        "`in_collision`, the distance-and-Jacobian codes (one d and J per collision pair) against "
+        "`signed_distances` (one d and J per exact pair, unclipped, own proxy):",
         "",
         "| scenario | computeDistances meshes | computeDistances hulls | computeCollisions meshes "
         "| pyroboplan d + J | pink d + J |",
@@ -279,54 +286,27 @@ def main() -> None:
             ratio(r["coal dist meshes"], r["clearance"]),
             ratio(r["coal dist hulls"], r["clearance"]),
             ratio(r["coal collide meshes"], r["in_collision"]),
-            ratio(r["pyroboplan"], r["sd 59"]),
-            ratio(r["pink"], r["sd 59"]),
+            ratio(r["pyroboplan"], r["sd own"]),
+            ratio(r["pink"], r["sd own"]),
         ]
         lines.append(f"| {r['scenario']} | " + " | ".join(cells) + " |")
-    keys = ("sd own", "sd 59", "pd own", "pd 59", "in_collision", "batch /s")
+    keys = ("sd own", "sd 59", "far own", "far 59", "pd own", "pd 59", "in_collision", "batch /s")
     med = {k: float(np.median([r[k] for r in rows])) for k in keys}
+    worst = {k: float(np.max([r[k] for r in rows])) for k in ("sd own", "far own")}
     wall = {k: float(np.median(v)) for k, v in WALL.items()}
-    per_own = float(np.median([1e3 * r["sd own"] / r["P own"] for r in rows]))
-    per_59 = float(np.median([1e3 * r["sd 59"] / r["P 59"] for r in rows]))
     lines += [
         "",
-        f"Medians over the scenarios: pair_distances {med['pd own']:.1f} µs (own proxy; target ≤ 20), "
-        f"{med['pd 59']:.1f} µs (59 spheres); signed_distances {med['sd own']:.1f} µs (own proxy), "
-        f"{med['sd 59']:.1f} µs (59 spheres), in_collision {med['in_collision']:.1f} µs "
-        "(target ≤ 100), batch "
-        f"{med['batch /s']:,.0f} configurations/s (target ≥ 50,000). Wall clock, same runs: "
-        f"pair_distances {wall['pd own']:.1f} µs, {wall['pd 59']:.1f} µs; signed_distances "
-        f"{wall['sd own']:.1f} µs, {wall['sd 59']:.1f} µs; in_collision {wall['in_collision']:.1f} µs, "
-        f"{wall['batch /s']:,.0f} configurations/s. `clipped`: the share of exact pairs at the 0.3 m clip "
-        "(their rows skipped by the broad phase; 200 configurations).",
-        "",
-        "signed_distances costs in proportion to the proxy pairs (every row of J is written): median "
-        f"{per_own:.0f} ns per pair with the own proxy, {per_59:.0f} ns with the 59 spheres: at that "
-        f"rate the 20 µs target holds up to about {20e3 / per_own:,.0f} pairs. "
-        "`signed_distances(q, pairs=idx)` evaluates only the rows an optimizer keeps active.",
-        "",
-        "What each measure for the 20 µs target bought (issue 19; the figures in this paragraph "
-        "are from the run that added `pair_distances`):",
-        "",
-        "- `pair_distances` (one row per exact pair, clipped at 0.3 m, a broad phase on the balls "
-        "holding each side's spheres, then the minimizer's row alone): the `pair_distances` columns; "
-        "against `signed_distances` on the same proxy about 3.6× (own proxy) and 2.4× (59 spheres). "
-        "78 to 92 % of the exact pairs are clipped at a random configuration and cost one ball test. "
-        "Instruction count (valgrind callgrind, inside the ctypes call, 100 random configurations, "
-        "repeatable under load): 59,500 per `pair_distances` call with J in bookshelf_small.",
-        "- Its Python side: output buffers kept with the kernel, their addresses taken once, copies "
-        "returned: the call's overhead over the bare ctypes call fell from about 8 µs to about 1 µs "
-        "(load 5).",
-        "- Point Jacobians per row: the single-row path computes u_j × (c − o_j) for its own sphere "
-        "(the same arithmetic as the all-spheres J_c), so `signed_distances(q, pairs=idx)` and "
-        "`pair_distances` no longer compute J_c for all 128 spheres (callgrind, bookshelf_thin: the "
-        "kinematics call 36,600 instructions with J_c, 11,500 without).",
-        "- Pruning `proxy_pairs` over the joint box (not done): over 20,000 random in-limit "
-        "configurations in bookshelf_small every one of the 2,509 self sphere pairs comes within "
-        "0.2 m and 389 of the 896 world sphere pairs within 0.3 m, so no sound joint-box bound can "
-        "drop more than about 500 of the 3,405 rows: at most about 15 % of `signed_distances`.",
-        "- A hand-vectorized (AVX2 target_clones) `signed_distances` (not done): its J alone is "
-        "P × 7 doubles (190 kB for 3,405 rows), written and zeroed per call.",
+        f"Medians over the scenarios: signed_distances {med['sd own']:.1f} µs unclipped (own proxy; "
+        f"slowest scenario {worst['sd own']:.1f}; target ≤ 20), {med['sd 59']:.1f} µs (59 spheres); "
+        f"with far=0.3 {med['far own']:.1f} µs (own proxy; slowest {worst['far own']:.1f}), "
+        f"{med['far 59']:.1f} µs (59 spheres); proxy_distances {med['pd own']:.1f} µs (own proxy), "
+        f"{med['pd 59']:.1f} µs (59 spheres); in_collision {med['in_collision']:.1f} µs (target ≤ 100); "
+        f"batch {med['batch /s']:,.0f} configurations/s (target ≥ 50,000). Wall clock, same runs: "
+        f"signed_distances {wall['sd own']:.1f} µs, {wall['sd 59']:.1f} µs; far=0.3 "
+        f"{wall['far own']:.1f} µs, {wall['far 59']:.1f} µs; proxy_distances {wall['pd own']:.1f} µs, "
+        f"{wall['pd 59']:.1f} µs; in_collision {wall['in_collision']:.1f} µs, "
+        f"{wall['batch /s']:,.0f} configurations/s. `clipped`: the share of exact pairs at the 0.3 m "
+        "clip (200 configurations).",
         "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
         f"{load_after[0]:.2f} after.",

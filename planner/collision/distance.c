@@ -79,7 +79,7 @@ typedef struct {
     double *Jc;      /* 3 n × S: ∂c/∂q_j of sphere s at Jc[(3 j + axis) S + s] (jacobian_row: at Jc[3 n s + 3 j + axis]) */
     double *solid;   /* K × 12: solid poses in the base frame */
     double *x;       /* 3 × S: a block's centres in a solid's frame */
-    double *g;       /* 3 × S: a block's normals */
+    double *g;       /* 3 × S: a block's normals (self_minimum: a row's distances) */
     double *phi;     /* S: a block's φ */
     double *d;       /* P: every proxy distance (the screens) */
     double *pts;     /* witness points in the base frame */
@@ -787,8 +787,8 @@ static inline double self_row(const Model *m, const Work *w, int s, int t, doubl
    far. For any unit u, ‖c_s − c_t‖ ≥ u·(c_s − c_t), so d_st ≥ α_s − β_t with α_s = u·c_s − r_s and
    β_t = u·c_t + r_t. The block is skipped when the balls (C_a, R_a), (C_b, R_b) holding the two
    sides are ≥ far apart; with u along C_a − C_b, the pair (argmin α, argmax β) is evaluated
-   first; then u is the normal of that pair, and every pair whose bound α_s − β_t is above the
-   least so far is skipped (a whole row s when α_s − max β is). */
+   first; then u is the normal of that pair, and a row s whose bound α_s − max β is above the
+   least so far is skipped (the others are computed whole: the loop vectorizes). */
 static void self_minimum(const Model *m, Work *w, int e, const double *Ca, const double *ball, Best *best)
 {
     const int *B = m->exact_block + 5 * e;
@@ -831,15 +831,21 @@ static void self_minimum(const Model *m, Work *w, int e, const double *Ca, const
     double top = -INFINITY;
     for (int t = 0; t < count; t++)
         top = beta[t] > top ? beta[t] : top;
+    double *ds = w->g; /* a row's distances, computed whole (branch-free, vectorized) */
+    const double *bx = cx + b0, *by = cy + b0, *bz = cz + b0, *rb = rad + b0;
     for (int s = a0; s < a1; s++) {
         if (alpha[s] - top > best->least + BOUND_SLACK)
             continue;
-        for (int t = 0; t < count; t++) {
-            if (alpha[s] - beta[t] > best->least + BOUND_SLACK)
-                continue;
-            double g[3], d = self_row(m, w, s, b0 + t, g);
-            consider(best, d, row0 + (s - a0) * count + t, g);
+        double sx = cx[s], sy = cy[s], sz = cz[s], rs = rad[s];
+        for (int t = 0; t < count; t++) { /* as self_block (the same rounding) */
+            double vx = sx - bx[t], vy = sy - by[t], vz = sz - bz[t];
+            ds[t] = sqrt(vx * vx + vy * vy + vz * vz) - rs - rb[t];
         }
+        for (int t = 0; t < count; t++)
+            if (ds[t] <= best->least) {
+                double g[3], d = self_row(m, w, s, b0 + t, g);
+                consider(best, d, row0 + (s - a0) * count + t, g);
+            }
     }
 }
 
