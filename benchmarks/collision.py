@@ -200,6 +200,14 @@ def bench(scenario: str, configs: int, batch: int, seed: int) -> dict:
     row["sd 59"] = median_us(cs.signed_distances, Q, "sd 59")
     row["far own"] = median_us(lambda q: cm.signed_distances(q, far=0.3), Q, "far own")
     row["far 59"] = median_us(lambda q: cs.signed_distances(q, far=0.3), Q, "far 59")
+    ends = rng.uniform(cm.arm.lower, cm.arm.upper, size=(11, 7))  # a motion: 10 segments, 100 steps each
+    motion = np.vstack(
+        [
+            a + np.linspace(0, 1, 100, endpoint=False)[:, None] * (b - a)
+            for a, b in zip(ends[:-1], ends[1:], strict=True)
+        ]
+    )
+    row["motion own"] = median_us(cm.signed_distances, motion, "motion own")
     row["pd own"] = median_us(cm.proxy_distances, Q, "pd own")
     row["pd 59"] = median_us(cs.proxy_distances, Q, "pd 59")
     row["clipped"] = float(np.mean([np.mean(cm.signed_distances(q, far=0.3)[0] >= 0.3) for q in Q[:200]]))
@@ -256,15 +264,17 @@ def main() -> None:
         f"ran on the first {max(50, args.configs // 10)} configurations.",
         "",
         "| scenario | objects | exact pairs | proxy pairs (own / 59) | signed_distances own "
-        "| signed_distances 59 | far=0.3 own | far=0.3 59 | clipped | proxy_distances own "
+        "| signed_distances 59 | along a motion own | far=0.3 own | far=0.3 59 | clipped "
+        "| proxy_distances own "
         "| proxy_distances 59 | in_collision | batch [1/s] | clearance | pair_lower_bounds "
         "| in collision | agrees with coal |",
-        "| --- " + "| ---: " * 16 + "|",
+        "| --- " + "| ---: " * 17 + "|",
     ]
     for r in rows:
         lines.append(
             f"| {r['scenario']} | {r['objects']} | {r['exact pairs']} | {r['P own']} / {r['P 59']} | "
-            f"{r['sd own']:.1f} | {r['sd 59']:.1f} | {r['far own']:.1f} | {r['far 59']:.1f} | "
+            f"{r['sd own']:.1f} | {r['sd 59']:.1f} | {r['motion own']:.1f} | "
+            f"{r['far own']:.1f} | {r['far 59']:.1f} | "
             f"{100 * r['clipped']:.0f} % | {r['pd own']:.1f} | {r['pd 59']:.1f} | "
             f"{r['in_collision']:.1f} | {r['batch /s']:,.0f} | "
             f"{r['clearance']:.0f} | {r['lower bounds']:.0f} | {100 * r['in collision']:.0f} % | "
@@ -290,14 +300,25 @@ def main() -> None:
             ratio(r["pink"], r["sd own"]),
         ]
         lines.append(f"| {r['scenario']} | " + " | ".join(cells) + " |")
-    keys = ("sd own", "sd 59", "far own", "far 59", "pd own", "pd 59", "in_collision", "batch /s")
+    keys = (
+        "sd own",
+        "sd 59",
+        "motion own",
+        "far own",
+        "far 59",
+        "pd own",
+        "pd 59",
+        "in_collision",
+        "batch /s",
+    )
     med = {k: float(np.median([r[k] for r in rows])) for k in keys}
-    worst = {k: float(np.max([r[k] for r in rows])) for k in ("sd own", "far own")}
+    worst = {k: float(np.max([r[k] for r in rows])) for k in ("sd own", "motion own", "far own")}
     wall = {k: float(np.median(v)) for k, v in WALL.items()}
     lines += [
         "",
         f"Medians over the scenarios: signed_distances {med['sd own']:.1f} µs unclipped (own proxy; "
-        f"slowest scenario {worst['sd own']:.1f}; target ≤ 20), {med['sd 59']:.1f} µs (59 spheres); "
+        f"slowest scenario {worst['sd own']:.1f}; target ≤ 20), {med['sd 59']:.1f} µs (59 spheres), "
+        f"{med['motion own']:.1f} µs along a motion (own proxy; slowest {worst['motion own']:.1f}); "
         f"with far=0.3 {med['far own']:.1f} µs (own proxy; slowest {worst['far own']:.1f}), "
         f"{med['far 59']:.1f} µs (59 spheres); proxy_distances {med['pd own']:.1f} µs (own proxy), "
         f"{med['pd 59']:.1f} µs (59 spheres); in_collision {med['in_collision']:.1f} µs (target ≤ 100); "
@@ -306,7 +327,39 @@ def main() -> None:
         f"{wall['far own']:.1f} µs, {wall['far 59']:.1f} µs; proxy_distances {wall['pd own']:.1f} µs, "
         f"{wall['pd 59']:.1f} µs; in_collision {wall['in_collision']:.1f} µs, "
         f"{wall['batch /s']:,.0f} configurations/s. `clipped`: the share of exact pairs at the 0.3 m "
-        "clip (200 configurations).",
+        "clip (200 configurations). `along a motion`: 1000 configurations on 10 straight segments "
+        "between random configurations (steps of at most 0.06 rad: each call starts from the last "
+        "call's minimizers).",
+        "",
+        "What each measure for the 20 µs target bought (issue 19; the figures in this list are from "
+        "the runs that made them, paired on the same machine within minutes, with their load):",
+        "",
+        "- One row per exact pair (`signed_distances`: E = 98 to 252 rows) instead of one per proxy "
+        "pair (`proxy_distances`: P = 3,405 to 5,197 rows, every row of J written): the two columns.",
+        "- Supporting-plane bounds instead of the 1-Lipschitz bound per sphere: φ_k is convex, so "
+        "φ_k(c_s) ≥ φ_k(C) + ∇φ_k(C)·(c_s − C) with C the centre of the ball holding the body's "
+        "spheres; for self pairs the separable bound α_s − β_t. Unclipped, 1.22 proxy rows are "
+        "evaluated per world pair (bookshelf_thin, 200 random configurations). The per-pair call "
+        "against main's `pair_distances` (the 7 scenarios, 1000 configurations, load 4): unclipped "
+        "42-88 µs before, 26-53 µs after; far=0.3 22-30 µs before, 13-21 µs after.",
+        "- The minimizer's normal kept and each sphere's point Jacobian computed once per call for "
+        "the J rows: the C loop's median over the scenarios, unclipped with J, 72 to 64 thousand "
+        "cycles (rdtsc, load 3).",
+        "- One ctypes argument (a struct of pointers set once) instead of nine: 2.0 to 0.6 µs per call.",
+        "- Starting from the last call's minimizers when q is within 0.2 rad of the last call's (the "
+        "minimizer's own supporting plane bounds the other rows): along a motion the C loop's median, "
+        "unclipped with J, 56-58 to 38-39 thousand cycles; random configurations unchanged (paired "
+        "runs, load 4).",
+        "- A self pair's surviving sphere rows computed whole (vectorized) before the comparisons: "
+        "about 5 % (5 of 6 paired runs, load 4).",
+        "- Tried and not kept: φ of one point through the branch-free vectorized loop (5 to 10 % "
+        "slower); the ball test without gradients before the plane bounds (no change).",
+        "- Where the unclipped time goes (perf cpu-clock samples, bookshelf_thin): spread over the "
+        "work of each world pair (φ and ∇φ at the ball centre, the plane bounds of the body's 6 to "
+        "19 spheres, the candidate's φ, the Jacobian row), about 300 cycles per world pair; the "
+        "21-object shelf has 231 world pairs. Unclipped within 20 µs there needs the world pairs "
+        "evaluated in SIMD across objects (not done). Pruning `proxy_pairs` over the joint box "
+        "(not done): no sound bound drops more than about 15 % of the rows (docs/collision.md).",
         "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
         f"{load_after[0]:.2f} after.",

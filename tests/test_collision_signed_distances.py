@@ -78,10 +78,37 @@ def test_signed_distances_are_the_minima_of_the_proxy_rows(scenario):
     assert min(cm.signed_distances(q)[0].min() for q in Q) < 0.0  # penetrating pairs among them
 
 
+def _motion(arm, count: int, seed: int, step: float = 0.02) -> np.ndarray:
+    """Configurations along a random walk of small steps (the kernel starts from the last minimizers)."""
+    rng = np.random.default_rng(seed)
+    q0 = rng.uniform(arm.lower, arm.upper)
+    steps = rng.uniform(-step, step, size=(count, arm.n))
+    return np.clip(q0 + np.cumsum(steps, axis=0), arm.lower, arm.upper)
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS[1::3])
+def test_signed_distances_along_a_motion_are_the_minima_of_the_proxy_rows(scenario):
+    """Steps of ≤ 0.02 rad: every call starts from the last call's minimizers, still exact."""
+    cm = model(scenario, "own")
+    _check_minima(cm, _motion(cm.arm, 40, 6))
+    _check_minima(cm, np.vstack([_near_contact(cm, 1, 7)[0] + 0.003 * k for k in range(10)]))
+
+
+def test_the_result_does_not_depend_on_the_previous_call():
+    cm = model("cage_panda", "own")
+    q = _near_contact(cm, 1, 8)[0]
+    first = cm.signed_distances(q, return_index=True)
+    for before in (q + 0.05, q - 0.1, configurations(cm.arm, 1, 9)[0], q):
+        cm.signed_distances(before)
+        for a, b in zip(cm.signed_distances(q, return_index=True), first, strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
 def test_signed_distances_on_every_solid_kind():
     """Boxes, spheres, cylinders, capsules, a convex and a non-convex mesh, a two-shape object."""
     cm = CollisionModel(with_proxy(panda(), spherized()), _mixed_scene())
     _check_minima(cm, configurations(cm.arm, 25, 5))
+    _check_minima(cm, _motion(cm.arm, 25, 5))
 
 
 @settings(max_examples=25, deadline=None)
@@ -114,6 +141,7 @@ def test_signed_distances_on_random_scenes(seed):
         objects.append(SceneObject(f"o{o}", tuple(shapes)))
     cm = CollisionModel(arm, Scene(objects))
     _check_minima(cm, configurations(arm, 8, seed % 1000))
+    _check_minima(cm, _motion(arm, 8, seed % 1000, step=0.05))
 
 
 def test_compiled_signed_distances_equal_the_numpy_reference():

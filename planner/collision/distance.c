@@ -88,6 +88,10 @@ typedef struct {
     double *spts;    /* hull points in the base frame */
     double *sstamp;  /* U: 1 when the support's pose and points are placed for this q */
     double *lin;     /* K × 4: a solid's φ and base-frame gradient at a ball centre (world_minimum) */
+    double *warm;    /* E: 1 + the proxy pair that was each exact pair's minimizer at the last call
+                        (0: none), then that call's q (n) and 1 once there was one: kept between
+                        calls (the buffer is the caller's), a starting point only */
+    int near;        /* this call's q is within WARM_STEP of the last: start from its minimizers */
     double *jstamp;  /* S: 1 when the sphere's point Jacobian is in Jc (jacobian_row's layout) */
 } Work;
 
@@ -96,7 +100,7 @@ int cd_work_size(const Model *m)
     int n = m->n, S = m->n_spheres, K = m->n_solids, C = m->n_clouds;
     int U = m->n_supports;
     return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C +
-           12 * U + 3 * m->supp_points[U] + U + 4 * K + S;
+           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S;
 }
 
 static Work layout(const Model *m, double *buf)
@@ -120,7 +124,9 @@ static Work layout(const Model *m, double *buf)
     w.spts = w.supp + 12 * m->n_supports;
     w.sstamp = w.spts + 3 * m->supp_points[m->n_supports];
     w.lin = w.sstamp + m->n_supports;
-    w.jstamp = w.lin + 4 * K;
+    w.warm = w.lin + 4 * K;
+    w.near = 0;
+    w.jstamp = w.warm + m->n_exact + n + 1;
     return w;
 }
 
@@ -738,6 +744,27 @@ static void world_minimum(const Model *m, Work *w, int e, const double *C, doubl
     int S = m->n_spheres, a0 = B[1], na = B[2] - B[1], b0 = B[3], nk = B[4] - B[3], row0 = m->exact_proxy[e];
     const double *cx = w->c + a0, *cy = w->c + S + a0, *cz = w->c + 2 * S + a0, *rad = m->sphere_radius + a0;
     double low = INFINITY, far = best->least;
+    int warm = w->near ? (int)w->warm[e] - 1 - row0 : -1; /* the last call's minimizer in the block */
+    if (nk == 1 && warm >= 0 && warm < na) {
+        /* its plane: φ(c_s) ≥ φ(c_w) + g_w·(c_s − c_w), g_w the gradient at its centre c_w */
+        const double *T = solid_frame(m, w, b0);
+        if (far < INFINITY) { /* the ball test first: most far pairs end there */
+            double rel[3] = {C[0] - T[9], C[1] - T[10], C[2] - T[11]}, x[3];
+            mat_t_vec(T, rel, x);
+            if (point_distance(m, b0, x, NULL) - radius >= far + BOUND_SLACK)
+                return;
+        }
+        double g[3], dist = world_row(m, w, a0 + warm, b0, g);
+        consider(best, dist, row0 + warm, g);
+        double gx = g[0], gy = g[1], gz = g[2];
+        double base = dist + rad[warm] - gx * cx[warm] - gy * cy[warm] - gz * cz[warm];
+        for (int s = 0; s < na; s++)
+            if (s != warm && base + gx * cx[s] + gy * cy[s] + gz * cz[s] - rad[s] <= best->least + BOUND_SLACK) {
+                double h[3], d = world_row(m, w, a0 + s, b0, h);
+                consider(best, d, row0 + s, h);
+            }
+        return;
+    }
     for (int k = b0; k < b0 + nk; k++) { /* lin[4 k …]: φ_k(C), then g_k(C) in the base frame */
         const double *T = solid_frame(m, w, k);
         double rel[3] = {C[0] - T[9], C[1] - T[10], C[2] - T[11]}, x[3], g[3], *L = w->lin + 4 * k;
@@ -801,8 +828,18 @@ static void self_minimum(const Model *m, Work *w, int e, const double *Ca, const
     double dist = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
     if (a1 == a0 || count == 0 || dist - ball[3] - ball[7] >= far + BOUND_SLACK)
         return;
-    int s0 = a0, t0 = 0;
-    for (int pass = 0; pass < 2; pass++) {
+    int s0 = a0, t0 = 0, warm = w->near ? (int)w->warm[e] - 1 - row0 : -1; /* the last call's minimizer */
+    int start = warm >= 0 && warm < (a1 - a0) * count;
+    if (start) { /* its normal is the second pass's u */
+        s0 = a0 + warm / count;
+        t0 = warm % count;
+        double g[3], d0 = self_row(m, w, s0, b0 + t0, g);
+        consider(best, d0, row0 + warm, g);
+        u[0] = cx[s0] - cx[b0 + t0];
+        u[1] = cy[s0] - cy[b0 + t0];
+        u[2] = cz[s0] - cz[b0 + t0];
+    }
+    for (int pass = start; pass < 2; pass++) {
         double norm = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
         if (norm > 0.0) {
             u[0] /= norm;
@@ -892,6 +929,8 @@ static void jacobian_row(const Model *m, Work *w, int i, const double *g, double
         J[j * stride] = sign * (g[0] * col[3 * j] + g[1] * col[3 * j + 1] + g[2] * col[3 * j + 2]);
 }
 
+#define WARM_STEP 0.2 /* [rad] (or m) a q this near the last call's starts from its minimizers */
+
 /* The arguments of cd_signed_distances (one pointer from Python: its fields are set once). */
 typedef struct {
     const double *q; /* n: the configuration */
@@ -917,6 +956,13 @@ int cd_signed_distances(const Model *m, const Call *c)
     Work w = layout(m, c->buf);
     int rows = c->idx ? c->count : m->n_exact;
     kinematics(m, c->q, &w, 0, 0);
+    double *last = w.warm + m->n_exact; /* the last call's q, then 1 once there was one */
+    w.near = last[m->n] == 1.0;
+    for (int j = 0; j < m->n; j++) {
+        w.near = w.near && fabs(c->q[j] - last[j]) <= WARM_STEP;
+        last[j] = c->q[j];
+    }
+    last[m->n] = 1.0;
     if (c->J) {
         memset(c->J, 0, (size_t)rows * m->n * sizeof(double));
         memset(w.jstamp, 0, (size_t)m->n_spheres * sizeof(double));
@@ -935,6 +981,8 @@ int cd_signed_distances(const Model *m, const Call *c)
             world_minimum(m, &w, e, Ca, ball[3], &best);
         c->d[r] = best.least;
         c->arg[r] = best.arg;
+        if (best.arg >= 0)
+            w.warm[e] = best.arg + 1;
         if (c->J && best.arg >= 0)
             jacobian_row(m, &w, best.arg, best.g, c->J + r, rows);
     }

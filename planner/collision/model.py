@@ -415,8 +415,10 @@ class CollisionModel:
         5,197 proxy pairs), as Drake's ``ComputeSignedDistancePairwiseClosestPoints`` and pink
         give one per collision pair. The kernel evaluates only the proxy pairs that can attain
         the minimum (bounds from the ball holding each side's spheres: the supporting plane of
-        the convex φ at its centre, the distance between the balls), then the minimizer's row;
-        the result is the same as the minimum over every row of :meth:`proxy_distances`.
+        the convex φ at its centre, the distance between the balls; from the last call's
+        minimizers when q is within 0.2 rad of the last call's), then the minimizer's row; the
+        result is the same as the minimum over every row of :meth:`proxy_distances`, whatever
+        the calls before.
 
         Parameters
         ----------
