@@ -1,6 +1,6 @@
 """CollisionModel on the MotionBenchMaker Panda: timings against Pinocchio + coal, pink and pyroboplan.
 
-    python benchmarks/collision.py [--configs 1000] [--batch 10000] [--out benchmarks/collision.md]
+    python benchmarks/collision.py [--configs 1000] [--batch 10000] [--passes 3] [--out FILE.md]
 
 For the first scene of each of the 7 scenarios (tests/data/mbm), the same seeded random in-limit
 configurations go through every method, in the same run:
@@ -18,9 +18,9 @@ configurations go through every method, in the same run:
   every pair) on the mesh model, where they are installed (bench-only peers: ``pip install
   --no-deps pin-pink pyroboplan``).
 
-Times are medians of per-call CPU times (time.thread_time_ns: what the call cost its core; the
-wall clock's medians are reported beside them), one core; the machine's load average is written
-before and after. The run also checks that ``in_collision`` agrees with the
+Times are medians of per-call CPU times, the least over the passes (time.thread_time_ns: what
+the call cost its core; the wall clock's medians are reported beside them), one core; the
+machine's load average is written before and after. The run also checks that ``in_collision`` agrees with the
 mesh ``computeCollisions`` on every configuration.
 """
 
@@ -136,17 +136,28 @@ def peer_model(cm: CollisionModel, meshes: str):
 WALL: dict[str, list[float]] = {}  # the wall-clock medians, for the record beside the CPU ones
 
 
+PASSES = [3]  # timing passes over the configurations (--passes)
+
+
 def median_us(fn, Q, label: str = "") -> float:
-    """Median CPU time of one call [µs] (time.thread_time_ns); the wall-clock median is kept too."""
-    cpu, wall = [], []
-    for q in Q:
-        w0, c0 = time.perf_counter_ns(), time.thread_time_ns()
-        fn(q)
-        cpu.append(time.thread_time_ns() - c0)
-        wall.append(time.perf_counter_ns() - w0)
+    """Median CPU time of one call [µs] (time.thread_time_ns), the least over PASSES passes.
+
+    On a shared machine a pass can be slowed throughout by the other jobs (caches, the other
+    core's load): the least of the passes' medians is the figure; the wall-clock median (of
+    the same pass) is kept too.
+    """
+    best = (np.inf, np.inf)
+    for _ in range(PASSES[0]):
+        cpu, wall = [], []
+        for q in Q:
+            w0, c0 = time.perf_counter_ns(), time.thread_time_ns()
+            fn(q)
+            cpu.append(time.thread_time_ns() - c0)
+            wall.append(time.perf_counter_ns() - w0)
+        best = min(best, (float(np.median(cpu)), float(np.median(wall))))
     if label:
-        WALL.setdefault(label, []).append(1e-3 * float(np.median(wall)))
-    return 1e-3 * float(np.median(cpu))
+        WALL.setdefault(label, []).append(1e-3 * best[1])
+    return 1e-3 * best[0]
 
 
 def pyroboplan_fn(model, data, g, gd):
@@ -243,8 +254,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--configs", type=int, default=1000)
     parser.add_argument("--batch", type=int, default=10000)
+    parser.add_argument("--passes", type=int, default=3)
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
+    PASSES[0] = max(1, args.passes)
     load_before = os.getloadavg()
     scenarios = sorted(p.name for p in (MBM / "problems").iterdir())
     rows = [bench(s, args.configs, args.batch, 1 + i) for i, s in enumerate(scenarios)]
@@ -252,10 +265,12 @@ def main() -> None:
     lines = [
         "# CollisionModel on the MotionBenchMaker Panda",
         "",
-        f"`python benchmarks/collision.py --configs {args.configs} --batch {args.batch}`: the first scene of "
+        f"`python benchmarks/collision.py --configs {args.configs} --batch {args.batch} "
+        f"--passes {PASSES[0]}`: the first scene of "
         "each scenario, the same seeded random in-limit configurations for every method, one process, "
         "one core. "
-        "Times are medians per call of the CPU time the call took on its core [µs] (time.thread_time: "
+        f"Times are medians per call of the CPU time the call took on its core [µs], the least over "
+        f"{PASSES[0]} passes over the configurations (time.thread_time: "
         "on this shared machine the wall clock also counts the time other jobs held the core; its medians "
         "are given below the tables); `batch` is configurations per second of `in_collision_batch` "
         "(CPU time). "
@@ -342,13 +357,13 @@ def main() -> None:
         "evaluated per world pair (bookshelf_thin, 200 random configurations). The per-pair call "
         "against main's `pair_distances` (the 7 scenarios, 1000 configurations, load 4): unclipped "
         "42-88 µs before, 26-53 µs after; far=0.3 22-30 µs before, 13-21 µs after.",
-        "- The minimizer's normal kept and each sphere's point Jacobian computed once per call for "
-        "the J rows: the C loop's median over the scenarios, unclipped with J, 72 to 64 thousand "
-        "cycles (rdtsc, load 3).",
+        "- The minimizer's normal kept, each sphere's point Jacobian computed once per call for "
+        "the J rows, and a self pair's second plane along its first evaluated pair: the C loop's "
+        "median over the scenarios, unclipped with J, 72 to 64 thousand TSC ticks (2.45 GHz; load 3).",
         "- One ctypes argument (a struct of pointers set once) instead of nine: 2.0 to 0.6 µs per call.",
         "- Starting from the last call's minimizers when q is within 0.2 rad of the last call's (the "
         "minimizer's own supporting plane bounds the other rows): along a motion the C loop's median, "
-        "unclipped with J, 56-58 to 38-39 thousand cycles; random configurations unchanged (paired "
+        "unclipped with J, 56-58 to 38-39 thousand TSC ticks; random configurations unchanged (paired "
         "runs, load 4).",
         "- A self pair's surviving sphere rows computed whole (vectorized) before the comparisons: "
         "about 5 % (5 of 6 paired runs, load 4).",
@@ -356,7 +371,7 @@ def main() -> None:
         "slower); the ball test without gradients before the plane bounds (no change).",
         "- Where the unclipped time goes (perf cpu-clock samples, bookshelf_thin): spread over the "
         "work of each world pair (φ and ∇φ at the ball centre, the plane bounds of the body's 6 to "
-        "19 spheres, the candidate's φ, the Jacobian row), about 300 cycles per world pair; the "
+        "19 spheres, the candidate's φ, the Jacobian row), about 300 TSC ticks per world pair; the "
         "21-object shelf has 231 world pairs. Unclipped within 20 µs there needs the world pairs "
         "evaluated in SIMD across objects (not done). Pruning `proxy_pairs` over the joint box "
         "(not done): no sound bound drops more than about 15 % of the rows (docs/collision.md).",
