@@ -261,7 +261,7 @@ class Damper:
         """(d, J) of the proxy pairs ``idx`` (int32) at q (a checked, contiguous float (n,))."""
         out = self.kernel.distances(q, idx)
         if out is None:  # not finite or beyond the bound: the public method says why
-            self.model.signed_distances(q, pairs=idx)
+            self.model.proxy_distances(q, pairs=idx)
             raise InvalidInput(f"q: the collision model refused {q.tolist()}")
         self.evaluations += idx.size
         return out
