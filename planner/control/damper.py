@@ -3,7 +3,7 @@
 **The rows** (Faverjon & Tournassoud 1987, engaged smoothly). For each proxy pair p of a
 :class:`~planner.collision.model.CollisionModel` whose signed distance d_p(θ) [m] is below the
 influence distance d_i, with its exact Jacobian J_p = ∂d_p/∂θ (1, n)
-(:meth:`~planner.collision.model.CollisionModel.signed_distances`), the damper's approach speed
+(:meth:`~planner.collision.model.CollisionModel.proxy_distances`), the damper's approach speed
 
     v*(d) = −ξ u / (1 − u|u|³),   u = (d − d_s) / (d_i − d_s)           [m/s]
 
