@@ -1,14 +1,15 @@
 """CollisionModel on the MotionBenchMaker Panda: timings against Pinocchio + coal, pink and pyroboplan.
 
-    python benchmarks/collision.py [--configs 1000] [--batch 10000] [--out benchmarks/collision.md]
+    python benchmarks/collision.py [--configs 1000] [--batch 10000] [--passes 3] [--out FILE.md]
 
 For the first scene of each of the 7 scenarios (tests/data/mbm), the same seeded random in-limit
 configurations go through every method, in the same run:
 
-* ours: ``signed_distances`` (d and J of every proxy pair; with the arm's own proxy and with the
-  59 spheres of panda_spherized.urdf, the sphere count a tight proxy has), ``pair_distances``
-  (d and J of every exact pair, clipped at 0.3 m; own proxy and 59 spheres), ``in_collision``,
-  ``in_collision_batch`` (configurations per second), ``clearance`` and ``pair_lower_bounds``;
+* ours: ``signed_distances`` (d and J of every exact pair, unclipped, the default; and with
+  ``far=0.3``), with the arm's own proxy and with the 59 spheres of panda_spherized.urdf (the
+  sphere count a tight proxy has), ``proxy_distances`` (d and J of every proxy pair),
+  ``in_collision``, ``in_collision_batch`` (configurations per second), ``clearance`` and
+  ``pair_lower_bounds``;
 * Pinocchio + coal on the same exact pairs: ``computeDistances`` with the meshes as BVHs and with
   each mesh's convex hull (``coal.Convex``), and ``computeCollisions`` (stop at the first
   contact) on the meshes, the check ``in_collision`` answers;
@@ -17,9 +18,9 @@ configurations go through every method, in the same run:
   every pair) on the mesh model, where they are installed (bench-only peers: ``pip install
   --no-deps pin-pink pyroboplan``).
 
-Times are medians of per-call CPU times (time.thread_time_ns: what the call cost its core; the
-wall clock's medians are reported beside them), one core; the machine's load average is written
-before and after. The run also checks that ``in_collision`` agrees with the
+Times are medians of per-call CPU times, the least over the passes (time.thread_time_ns: what
+the call cost its core; the wall clock's medians are reported beside them), one core; the
+machine's load average is written before and after. The run also checks that ``in_collision`` agrees with the
 mesh ``computeCollisions`` on every configuration.
 """
 
@@ -135,17 +136,28 @@ def peer_model(cm: CollisionModel, meshes: str):
 WALL: dict[str, list[float]] = {}  # the wall-clock medians, for the record beside the CPU ones
 
 
+PASSES = [3]  # timing passes over the configurations (--passes)
+
+
 def median_us(fn, Q, label: str = "") -> float:
-    """Median CPU time of one call [µs] (time.thread_time_ns); the wall-clock median is kept too."""
-    cpu, wall = [], []
-    for q in Q:
-        w0, c0 = time.perf_counter_ns(), time.thread_time_ns()
-        fn(q)
-        cpu.append(time.thread_time_ns() - c0)
-        wall.append(time.perf_counter_ns() - w0)
+    """Median CPU time of one call [µs] (time.thread_time_ns), the least over PASSES passes.
+
+    On a shared machine a pass can be slowed throughout by the other jobs (caches, the other
+    core's load): the least of the passes' medians is the figure; the wall-clock median (of
+    the same pass) is kept too.
+    """
+    best = (np.inf, np.inf)
+    for _ in range(PASSES[0]):
+        cpu, wall = [], []
+        for q in Q:
+            w0, c0 = time.perf_counter_ns(), time.thread_time_ns()
+            fn(q)
+            cpu.append(time.thread_time_ns() - c0)
+            wall.append(time.perf_counter_ns() - w0)
+        best = min(best, (float(np.median(cpu)), float(np.median(wall))))
     if label:
-        WALL.setdefault(label, []).append(1e-3 * float(np.median(wall)))
-    return 1e-3 * float(np.median(cpu))
+        WALL.setdefault(label, []).append(1e-3 * best[1])
+    return 1e-3 * best[0]
 
 
 def pyroboplan_fn(model, data, g, gd):
@@ -193,12 +205,23 @@ def bench(scenario: str, configs: int, batch: int, seed: int) -> dict:
     row["P own"], row["P 59"] = len(cm.proxy_pairs), len(cs.proxy_pairs)
     for m in (cm, cs):  # warm up (first calls load libraries)
         m.signed_distances(Q[0])
+        m.proxy_distances(Q[0])
         m.in_collision(Q[0])
     row["sd own"] = median_us(cm.signed_distances, Q, "sd own")
     row["sd 59"] = median_us(cs.signed_distances, Q, "sd 59")
-    row["pd own"] = median_us(cm.pair_distances, Q, "pd own")
-    row["pd 59"] = median_us(cs.pair_distances, Q, "pd 59")
-    row["pd far"] = float(np.mean([np.mean(cm.pair_distances(q)[0] >= 0.3) for q in Q[:200]]))
+    row["far own"] = median_us(lambda q: cm.signed_distances(q, far=0.3), Q, "far own")
+    row["far 59"] = median_us(lambda q: cs.signed_distances(q, far=0.3), Q, "far 59")
+    ends = rng.uniform(cm.arm.lower, cm.arm.upper, size=(11, 7))  # a motion: 10 segments, 100 steps each
+    motion = np.vstack(
+        [
+            a + np.linspace(0, 1, 100, endpoint=False)[:, None] * (b - a)
+            for a, b in zip(ends[:-1], ends[1:], strict=True)
+        ]
+    )
+    row["motion own"] = median_us(cm.signed_distances, motion, "motion own")
+    row["pd own"] = median_us(cm.proxy_distances, Q, "pd own")
+    row["pd 59"] = median_us(cs.proxy_distances, Q, "pd 59")
+    row["clipped"] = float(np.mean([np.mean(cm.signed_distances(q, far=0.3)[0] >= 0.3) for q in Q[:200]]))
     row["in_collision"] = median_us(cm.in_collision, Q, "in_collision")
     w0, c0 = time.perf_counter(), time.thread_time()
     verdicts = cm.in_collision_batch(QB)
@@ -231,8 +254,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--configs", type=int, default=1000)
     parser.add_argument("--batch", type=int, default=10000)
+    parser.add_argument("--passes", type=int, default=3)
     parser.add_argument("--out", default=None)
     args = parser.parse_args()
+    PASSES[0] = max(1, args.passes)
     load_before = os.getloadavg()
     scenarios = sorted(p.name for p in (MBM / "problems").iterdir())
     rows = [bench(s, args.configs, args.batch, 1 + i) for i, s in enumerate(scenarios)]
@@ -240,10 +265,12 @@ def main() -> None:
     lines = [
         "# CollisionModel on the MotionBenchMaker Panda",
         "",
-        f"`python benchmarks/collision.py --configs {args.configs} --batch {args.batch}`: the first scene of "
+        f"`python benchmarks/collision.py --configs {args.configs} --batch {args.batch} "
+        f"--passes {PASSES[0]}`: the first scene of "
         "each scenario, the same seeded random in-limit configurations for every method, one process, "
         "one core. "
-        "Times are medians per call of the CPU time the call took on its core [µs] (time.thread_time: "
+        f"Times are medians per call of the CPU time the call took on its core [µs], the least over "
+        f"{PASSES[0]} passes over the configurations (time.thread_time: "
         "on this shared machine the wall clock also counts the time other jobs held the core; its medians "
         "are given below the tables); `batch` is configurations per second of `in_collision_batch` "
         "(CPU time). "
@@ -252,15 +279,19 @@ def main() -> None:
         f"ran on the first {max(50, args.configs // 10)} configurations.",
         "",
         "| scenario | objects | exact pairs | proxy pairs (own / 59) | signed_distances own "
-        "| signed_distances 59 | pair_distances own | pair_distances 59 | clipped | in_collision "
-        "| batch [1/s] | clearance | pair_lower_bounds | in collision | agrees with coal |",
-        "| --- " + "| ---: " * 14 + "|",
+        "| signed_distances 59 | along a motion own | far=0.3 own | far=0.3 59 | clipped "
+        "| proxy_distances own "
+        "| proxy_distances 59 | in_collision | batch [1/s] | clearance | pair_lower_bounds "
+        "| in collision | agrees with coal |",
+        "| --- " + "| ---: " * 17 + "|",
     ]
     for r in rows:
         lines.append(
             f"| {r['scenario']} | {r['objects']} | {r['exact pairs']} | {r['P own']} / {r['P 59']} | "
-            f"{r['sd own']:.1f} | {r['sd 59']:.1f} | {r['pd own']:.1f} | {r['pd 59']:.1f} | "
-            f"{100 * r['pd far']:.0f} % | {r['in_collision']:.1f} | {r['batch /s']:,.0f} | "
+            f"{r['sd own']:.1f} | {r['sd 59']:.1f} | {r['motion own']:.1f} | "
+            f"{r['far own']:.1f} | {r['far 59']:.1f} | "
+            f"{100 * r['clipped']:.0f} % | {r['pd own']:.1f} | {r['pd 59']:.1f} | "
+            f"{r['in_collision']:.1f} | {r['batch /s']:,.0f} | "
             f"{r['clearance']:.0f} | {r['lower bounds']:.0f} | {100 * r['in collision']:.0f} % | "
             f"{r['agree']} |"
         )
@@ -268,7 +299,8 @@ def main() -> None:
         "",
         "Peers on the same exact pairs and configurations (Pinocchio 4.1 + coal 3.0; medians per call [µs]; "
         "ratio = peer / ours: `computeDistances` against `clearance`, `computeCollisions` against "
-        "`in_collision`, the distance-and-Jacobian codes against `signed_distances` with 59 spheres):",
+        "`in_collision`, the distance-and-Jacobian codes (one d and J per collision pair) against "
+        "`signed_distances` (one d and J per exact pair, unclipped, own proxy):",
         "",
         "| scenario | computeDistances meshes | computeDistances hulls | computeCollisions meshes "
         "| pyroboplan d + J | pink d + J |",
@@ -279,54 +311,70 @@ def main() -> None:
             ratio(r["coal dist meshes"], r["clearance"]),
             ratio(r["coal dist hulls"], r["clearance"]),
             ratio(r["coal collide meshes"], r["in_collision"]),
-            ratio(r["pyroboplan"], r["sd 59"]),
-            ratio(r["pink"], r["sd 59"]),
+            ratio(r["pyroboplan"], r["sd own"]),
+            ratio(r["pink"], r["sd own"]),
         ]
         lines.append(f"| {r['scenario']} | " + " | ".join(cells) + " |")
-    keys = ("sd own", "sd 59", "pd own", "pd 59", "in_collision", "batch /s")
+    keys = (
+        "sd own",
+        "sd 59",
+        "motion own",
+        "far own",
+        "far 59",
+        "pd own",
+        "pd 59",
+        "in_collision",
+        "batch /s",
+    )
     med = {k: float(np.median([r[k] for r in rows])) for k in keys}
+    worst = {k: float(np.max([r[k] for r in rows])) for k in ("sd own", "motion own", "far own")}
     wall = {k: float(np.median(v)) for k, v in WALL.items()}
-    per_own = float(np.median([1e3 * r["sd own"] / r["P own"] for r in rows]))
-    per_59 = float(np.median([1e3 * r["sd 59"] / r["P 59"] for r in rows]))
     lines += [
         "",
-        f"Medians over the scenarios: pair_distances {med['pd own']:.1f} µs (own proxy; target ≤ 20), "
-        f"{med['pd 59']:.1f} µs (59 spheres); signed_distances {med['sd own']:.1f} µs (own proxy), "
-        f"{med['sd 59']:.1f} µs (59 spheres), in_collision {med['in_collision']:.1f} µs "
-        "(target ≤ 100), batch "
-        f"{med['batch /s']:,.0f} configurations/s (target ≥ 50,000). Wall clock, same runs: "
-        f"pair_distances {wall['pd own']:.1f} µs, {wall['pd 59']:.1f} µs; signed_distances "
-        f"{wall['sd own']:.1f} µs, {wall['sd 59']:.1f} µs; in_collision {wall['in_collision']:.1f} µs, "
-        f"{wall['batch /s']:,.0f} configurations/s. `clipped`: the share of exact pairs at the 0.3 m clip "
-        "(their rows skipped by the broad phase; 200 configurations).",
+        f"Medians over the scenarios: signed_distances {med['sd own']:.1f} µs unclipped (own proxy; "
+        f"slowest scenario {worst['sd own']:.1f}; target ≤ 20), {med['sd 59']:.1f} µs (59 spheres), "
+        f"{med['motion own']:.1f} µs along a motion (own proxy; slowest {worst['motion own']:.1f}); "
+        f"with far=0.3 {med['far own']:.1f} µs (own proxy; slowest {worst['far own']:.1f}), "
+        f"{med['far 59']:.1f} µs (59 spheres); proxy_distances {med['pd own']:.1f} µs (own proxy), "
+        f"{med['pd 59']:.1f} µs (59 spheres); in_collision {med['in_collision']:.1f} µs (target ≤ 100); "
+        f"batch {med['batch /s']:,.0f} configurations/s (target ≥ 50,000). Wall clock, same runs: "
+        f"signed_distances {wall['sd own']:.1f} µs, {wall['sd 59']:.1f} µs; far=0.3 "
+        f"{wall['far own']:.1f} µs, {wall['far 59']:.1f} µs; proxy_distances {wall['pd own']:.1f} µs, "
+        f"{wall['pd 59']:.1f} µs; in_collision {wall['in_collision']:.1f} µs, "
+        f"{wall['batch /s']:,.0f} configurations/s. `clipped`: the share of exact pairs at the 0.3 m "
+        "clip (200 configurations). `along a motion`: 1000 configurations on 10 straight segments "
+        "between random configurations (steps of at most 0.06 rad: each call starts from the last "
+        "call's minimizers).",
         "",
-        "signed_distances costs in proportion to the proxy pairs (every row of J is written): median "
-        f"{per_own:.0f} ns per pair with the own proxy, {per_59:.0f} ns with the 59 spheres: at that "
-        f"rate the 20 µs target holds up to about {20e3 / per_own:,.0f} pairs. "
-        "`signed_distances(q, pairs=idx)` evaluates only the rows an optimizer keeps active.",
+        "What each measure for the 20 µs target bought (issue 19; the figures in this list are from "
+        "the runs that made them, paired on the same machine within minutes, with their load):",
         "",
-        "What each measure for the 20 µs target bought (issue 19; the figures in this paragraph "
-        "are from the run that added `pair_distances`):",
-        "",
-        "- `pair_distances` (one row per exact pair, clipped at 0.3 m, a broad phase on the balls "
-        "holding each side's spheres, then the minimizer's row alone): the `pair_distances` columns; "
-        "against `signed_distances` on the same proxy about 3.6× (own proxy) and 2.4× (59 spheres). "
-        "78 to 92 % of the exact pairs are clipped at a random configuration and cost one ball test. "
-        "Instruction count (valgrind callgrind, inside the ctypes call, 100 random configurations, "
-        "repeatable under load): 59,500 per `pair_distances` call with J in bookshelf_small.",
-        "- Its Python side: output buffers kept with the kernel, their addresses taken once, copies "
-        "returned: the call's overhead over the bare ctypes call fell from about 8 µs to about 1 µs "
-        "(load 5).",
-        "- Point Jacobians per row: the single-row path computes u_j × (c − o_j) for its own sphere "
-        "(the same arithmetic as the all-spheres J_c), so `signed_distances(q, pairs=idx)` and "
-        "`pair_distances` no longer compute J_c for all 128 spheres (callgrind, bookshelf_thin: the "
-        "kinematics call 36,600 instructions with J_c, 11,500 without).",
-        "- Pruning `proxy_pairs` over the joint box (not done): over 20,000 random in-limit "
-        "configurations in bookshelf_small every one of the 2,509 self sphere pairs comes within "
-        "0.2 m and 389 of the 896 world sphere pairs within 0.3 m, so no sound joint-box bound can "
-        "drop more than about 500 of the 3,405 rows: at most about 15 % of `signed_distances`.",
-        "- A hand-vectorized (AVX2 target_clones) `signed_distances` (not done): its J alone is "
-        "P × 7 doubles (190 kB for 3,405 rows), written and zeroed per call.",
+        "- One row per exact pair (`signed_distances`: E = 98 to 252 rows) instead of one per proxy "
+        "pair (`proxy_distances`: P = 3,405 to 5,197 rows, every row of J written): the two columns.",
+        "- Supporting-plane bounds instead of the 1-Lipschitz bound per sphere: φ_k is convex, so "
+        "φ_k(c_s) ≥ φ_k(C) + ∇φ_k(C)·(c_s − C) with C the centre of the ball holding the body's "
+        "spheres; for self pairs the separable bound α_s − β_t. Unclipped, 1.22 proxy rows are "
+        "evaluated per world pair (bookshelf_thin, 200 random configurations). The per-pair call "
+        "against main's `pair_distances` (the 7 scenarios, 1000 configurations, load 4): unclipped "
+        "42-88 µs before, 26-53 µs after; far=0.3 22-30 µs before, 13-21 µs after.",
+        "- The minimizer's normal kept, each sphere's point Jacobian computed once per call for "
+        "the J rows, and a self pair's second plane along its first evaluated pair: the C loop's "
+        "median over the scenarios, unclipped with J, 72 to 64 thousand TSC ticks (2.45 GHz; load 3).",
+        "- One ctypes argument (a struct of pointers set once) instead of nine: 2.0 to 0.6 µs per call.",
+        "- Starting from the last call's minimizers when q is within 0.2 rad of the last call's (the "
+        "minimizer's own supporting plane bounds the other rows): along a motion the C loop's median, "
+        "unclipped with J, 56-58 to 38-39 thousand TSC ticks; random configurations unchanged (paired "
+        "runs, load 4).",
+        "- A self pair's surviving sphere rows computed whole (vectorized) before the comparisons: "
+        "about 5 % (5 of 6 paired runs, load 4).",
+        "- Tried and not kept: φ of one point through the branch-free vectorized loop (5 to 10 % "
+        "slower); the ball test without gradients before the plane bounds (no change).",
+        "- Where the unclipped time goes (perf cpu-clock samples, bookshelf_thin): spread over the "
+        "work of each world pair (φ and ∇φ at the ball centre, the plane bounds of the body's 6 to "
+        "19 spheres, the candidate's φ, the Jacobian row), about 300 TSC ticks per world pair; the "
+        "21-object shelf has 231 world pairs. Unclipped within 20 µs there needs the world pairs "
+        "evaluated in SIMD across objects (not done). Pruning `proxy_pairs` over the joint box "
+        "(not done): no sound bound drops more than about 15 % of the rows (docs/collision.md).",
         "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
         f"{load_after[0]:.2f} after.",

@@ -3,7 +3,7 @@
 **The rows** (Faverjon & Tournassoud 1987, engaged smoothly). For each proxy pair p of a
 :class:`~planner.collision.model.CollisionModel` whose signed distance d_p(θ) [m] is below the
 influence distance d_i, with its exact Jacobian J_p = ∂d_p/∂θ (1, n)
-(:meth:`~planner.collision.model.CollisionModel.signed_distances`), the damper's approach speed
+(:meth:`~planner.collision.model.CollisionModel.proxy_distances`), the damper's approach speed
 
     v*(d) = −ξ u / (1 − u|u|³),   u = (d − d_s) / (d_i − d_s)           [m/s]
 
@@ -261,7 +261,7 @@ class Damper:
         """(d, J) of the proxy pairs ``idx`` (int32) at q (a checked, contiguous float (n,))."""
         out = self.kernel.distances(q, idx)
         if out is None:  # not finite or beyond the bound: the public method says why
-            self.model.signed_distances(q, pairs=idx)
+            self.model.proxy_distances(q, pairs=idx)
             raise InvalidInput(f"q: the collision model refused {q.tolist()}")
         self.evaluations += idx.size
         return out

@@ -17,6 +17,7 @@ q0 + Δq (10s³ − 15s⁴ + 6s⁵), of cost 720 ‖Δq‖² / T⁵ (Flash & Hog
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -46,8 +47,9 @@ from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, Planne
 from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
-from planner.trajopt.nlp import hand_nlp, interval_excess, velocity_excess
+from planner.trajopt.nlp import HandNLP, hand_nlp, interval_excess, velocity_excess
 from planner.trajopt.qp import qp_solvers, solve_joint_qp
+from planner.trajopt.reduced import ReducedCost, reduced_nlp
 from planner.trajopt.transcription import (
     LIMIT_MARGIN,
     RATE_MARGIN,
@@ -516,7 +518,22 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     seen: dict[bytes, tuple] = {}
     previous: dict = {}  # IPOPT: the guess, then each solve of the search warm-starts the next
     if pb.solver == "ipopt" and pb.seed is None:
-        guess = _joint_guess(pb, q_end if end is None else end)
+        q_last = q_end if end is None else end
+        configurations = _ik_configurations(pb)
+        hand = any(v.hand_kind for v in pb.via)
+        # the QP through the IK configurations: IPOPT's guess, and where a time search starts
+        # (its solves are cheap; the reduced search from the spread times took longer)
+        guess = _joint_guess(pb, q_last, configurations) if free.any() or not hand else None
+        s0 = s0 if guess is None else guess[1]
+        if configurations is not None and hand:
+            start = np.column_stack([*configurations, q_last])
+            with contextlib.suppress(_NotReduced, PlannerError):  # then the whole NLP
+                reduced = _solve_reduced(replace(pb, cost="joint"), kind, end, start, s0, free, info)
+                if pb.cost == "joint":
+                    return reduced
+                guess = reduced[0], reduced[4]  # the hand cost starts from the joint-cost optimum
+            if guess is None:
+                guess = _joint_guess(pb, q_last, configurations)
         if guess is not None:
             previous["guess"], s0 = guess
 
@@ -540,7 +557,9 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
             solve_at(s0)
         except InfeasibleProblem:  # the spread times break a rate bound: start where none binds
             s0 = _rate_free_times(pb, end, hull)
-    s, solves = search(evaluate, s0, free) if free.any() else (s0, 1)
+    # IPOPT's solves (tol 1e-9) fix the times to ~1e-8 (normalized); the QP's to rounding
+    xtol = 1e-8 if pb.solver == "ipopt" else 1e-10
+    s, solves = search(evaluate, s0, free, xtol=xtol) if free.any() else (s0, 1)
     x, mult, record, f = solve_at(s)
     info.update(seen[np.asarray(s, dtype=float).tobytes()][1])
     spent = [out[2] for out, _ in seen.values()]
@@ -548,6 +567,63 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     record["build_time"] = sum(r.get("build_time", 0.0) for r in spent)
     if all(r.get("iterations") is not None for r in spent):
         record["iterations"] = sum(r["iterations"] for r in spent)
+    info["via_solves"] = solves
+    return x, mult, record, f, s
+
+
+class _NotReduced(Exception):
+    """The reduced problem does not give the optimum here (a bound binds, or A is degenerate)."""
+
+
+def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
+    """Solve the joint cost through hand via points on the via configurations: (x, λ_x, record, f, s).
+
+    :mod:`planner.trajopt.reduced`: at each via time s (the nested search of
+    :func:`planner.trajopt.via.search` for free times, from ``s0``), the small NLP over
+    Z = [z_1 … z_m, z_e] (from ``start`` (n, m + 1), then from the last solve), with the
+    reduced cost's gradient in s at fixed Z as ∂V/∂s (envelope theorem over Z too: the small
+    NLP's rows do not depend on s); then the joint QP through the configurations at the
+    final times. Raises :class:`_NotReduced` when M is degenerate, a configuration leaves
+    the joint limits, an inequality of the QP binds (a joint off its KKT fast path) or the
+    QP's cost differs from the reduced one by more than 1e-9 (relative): the pair is then
+    not the whole NLP's optimum.
+    """
+    arm, layout = pb.arm, pb.layout
+    nlp, build = reduced_nlp(arm, tuple(v.signature() for v in pb.via), kind)
+    end_target = HandNLP.parameters(0.0, None if kind == "q" else pb.target)
+    stops = [v.stop for v in pb.via]
+    state: dict = {"Z": start, "lam": None}
+    seen: dict[bytes, tuple] = {}
+
+    def reduced_at(s):
+        key = np.asarray(s, dtype=float).tobytes()
+        if key not in seen:
+            reduced = ReducedCost(layout, stops, s)
+            if reduced.M is None:
+                raise _NotReduced
+            Z, lam, rec = nlp.solve(
+                reduced.M, pb.q0, pb.via, end_target, state["Z"], q_goal=end, multipliers=state["lam"]
+            )
+            state.update(Z=Z, lam=lam)
+            Y = np.vstack([pb.q0, Z.T])
+            seen[key] = (Z, reduced.value(Y), reduced.gradient(Y), rec)
+        return seen[key]
+
+    # the times to 1e-9 (normalized): the cost is stationary there, its error O(1e-18)
+    s, solves = search(lambda s: reduced_at(s)[1:3], s0, free, xtol=1e-9) if free.any() else (s0, 1)
+    Z, f_reduced, _, _ = reduced_at(s)
+    if not all(arm.within_limits(z, tol=0.0) for z in Z.T):
+        raise _NotReduced
+    via = tuple(Via.joint(z, t=v.t, stop=v.stop) for z, v in zip(Z[:, :-1].T, pb.via, strict=True))
+    joint = replace(pb, via=via, q_goal=Z[:, -1], target=None, kind="q", solver="qp")
+    lb, ub = bounds(layout, arm, pb.q0, Z[:, -1], pb.duration, pb.v_max, pb.a_max, pb.j_max)
+    x, mult, record, f = _solve_qp(joint, lb, ub, bezier_bounds(layout, arm, pb.q0, Z[:, -1]), s)
+    if record["kkt_joints"] != arm.n or abs(f - f_reduced) > 1e-9 * max(f, 1.0):
+        raise _NotReduced
+    spent = [out[3] for out in seen.values()]
+    record.update(solver="ipopt", status=spent[-1]["status"], build_time=build)
+    record["solve_time"] += sum(r["solve_time"] for r in spent)
+    record["iterations"] = sum(r["iterations"] for r in spent)
     info["via_solves"] = solves
     return x, mult, record, f, s
 
@@ -564,28 +640,45 @@ def _rate_free_times(pb: _Problem, end, hull) -> np.ndarray:
     return _solve_through(free_pb, "q", end, end, (lb, ub), hull, None, {})[4]
 
 
-def _joint_guess(pb: _Problem, q_end):
-    """Return (normalized variables, via times) of the joint-cost QP through the via points, or None.
+def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
+    """Return a configuration (n,) per via point: its own, or a numeric IK of a hand point.
 
-    The guess of an IPOPT solve through via points: a hand via point replaced by a
-    configuration reaching it (numeric IK from the previous via point's, from q0 first), the
-    same bounds and free times, the end fixed at ``q_end``; None when an IK or the QP fails
-    (IPOPT then starts from the quintic to q_end and the spread times).
+    The IK of a hand via point starts from the previous via point's configuration (q0 first);
+    None when an IK fails.
     """
     from planner.ik import solve_numeric
 
-    vias, q_seed = [], pb.q0
+    out, q_seed = [], pb.q0
     try:
         for v in pb.via:
-            q_v = (
+            q_seed = (
                 v.value if v.kind == "q" else np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
             )
-            vias.append(Via.joint(q_v, t=v.t, tol=v.tol if v.kind == "q" else 0.0, stop=v.stop))
-            q_seed = q_v
-        joint = replace(pb, cost="joint", solver="qp", q_goal=q_end, target=None, kind="q", via=tuple(vias))
-        layout, arm = pb.layout, pb.arm
-        lb, ub = bounds(layout, arm, pb.q0, q_end, pb.duration, pb.v_max, pb.a_max, pb.j_max)
-        hull = bezier_bounds(layout, arm, pb.q0, q_end)
+            out.append(q_seed)
+    except PlannerError:
+        return None
+    return out
+
+
+def _joint_guess(pb: _Problem, q_end, configurations):
+    """Return (normalized variables, via times) of the joint-cost QP through ``configurations``, or None.
+
+    The guess of an IPOPT solve through via points when the reduced problem declines: every
+    via point replaced by its configuration (:func:`_ik_configurations`), the same bounds and
+    free times, the end fixed at ``q_end``. None without configurations or when the QP fails
+    (IPOPT then starts from the quintic to q_end and the spread times).
+    """
+    if configurations is None:
+        return None
+    via = tuple(
+        Via.joint(q, t=v.t, tol=v.tol if v.kind == "q" else 0.0, stop=v.stop)
+        for q, v in zip(configurations, pb.via, strict=True)
+    )
+    joint = replace(pb, cost="joint", solver="qp", q_goal=q_end, target=None, kind="q", via=via)
+    layout, arm = pb.layout, pb.arm
+    lb, ub = bounds(layout, arm, pb.q0, q_end, pb.duration, pb.v_max, pb.a_max, pb.j_max)
+    hull = bezier_bounds(layout, arm, pb.q0, q_end)
+    try:
         x, _, _, _, s = _solve_through(joint, "q", q_end, q_end, (lb, ub), hull, None, {})
     except PlannerError:
         return None
@@ -810,8 +903,14 @@ def min_jerk(
         A via at t constrains the exact cubic at t (not the nearest knot). Free times are
         optimized by a nested search over solves at fixed times, each giving the cost's
         exact gradient in the times from the via rows' multipliers. Configurations go into
-        the joint QP; hand points make the default solver IPOPT (also for the joint cost),
-        started from the joint QP through numeric-IK configurations of them. The result's
+        the joint QP; hand points make the default solver IPOPT. With the joint cost, IPOPT
+        solves the small problem on the via configurations (:mod:`planner.trajopt.reduced`;
+        Newton's method from the last solve within a time search) and the joint QP through
+        them gives the motion, which is the whole NLP's optimum when no inequality binds
+        (``info["kkt_joints"]`` = n; ``status`` that of the last small solve, "newton" for
+        Newton's); otherwise, and for the hand cost, IPOPT solves the whole
+        transcription, started from that joint-cost optimum (or the joint QP through
+        numeric-IK configurations of the hand points). The result's
         ``info["via"]`` lists per via point its time t [s], ``free``, ``error`` (max_j |Δq_j|
         [rad] or the hand's distance [m]), ``rot_error`` [rad] (a pose), ``speed`` and
         ``acceleration`` (a stop), all on the exact cubic, and ``info["via_solves"]`` the

@@ -34,6 +34,8 @@ from planner.ik.armar.closed_form import (
     LIMIT_TOL,
     StretchedFamily,
     branch_scalar,
+    clip_to_limits,
+    conditioned_tol,
     solve_arrays,
     solve_scalar,
     stretch_gap,
@@ -370,7 +372,9 @@ class ArmarIK:
         closed form, bracketed by the neighbouring grid points) to ~1e-12 rad in θ1.
         When θ1 = q_ref[0] has a solution (else the nearest of θ1 = q_ref[0] ± 0.03·2^i,
         i < 7, that has one), its distance U bounds the minimum and
-        D ≥ w_1 (θ1 − q_ref,1)² confines the search to |θ1 − q_ref,1| ≤ √(U / w_1).
+        D ≥ w_1 (θ1 − q_ref,1)² confines the search to |θ1 − q_ref,1| ≤ √(U / w_1), and that
+        feasible θ1 joins the scan grid (with several joints on their limits the feasible set
+        around it can be narrower than the grid resolves).
         Near the stretched arm (θ4 → 0) dq/dθ1 is unbounded and the distance is exact
         only to ~1e-8. At the stretched arm itself (the wrist within rounding of l_u + l_f
         from S(ψ), θ4 = 0) θ1 = ψ is the only feasible value and only θ3 + θ5 is fixed:
@@ -431,13 +435,17 @@ class ArmarIK:
         window = None
         if not len(at_ref) and wts[0] > 0:
             at_ref = self._probe(T, q_ref[0])
+        known = float(at_ref[0, 0]) if len(at_ref) else None  # a feasible θ1: on the grid
         if len(at_ref) and wts[0] > 0:
             bound = float(np.min((((at_ref - q_ref) ** 2) * wts).sum(axis=1)))
             r = math.sqrt(bound / wts[0]) * (1 + 1e-9) + 1e-12
             window = (q_ref[0] - r, q_ref[0] + r)
-        sc = self.scan(T, window=window)
+        sc = scan_theta1(
+            self.lengths, self.lower, self.upper, self._wrist(T), T[:3, :3], window=window, known=known
+        )
         if window is not None and not (sc.branch_intervals[0] or sc.branch_intervals[1]):
-            sc = self.scan(T)  # the solution at q_ref[0] sat on a limit: scan everything
+            # the solution at q_ref[0] sat on a limit: scan everything
+            sc = scan_theta1(self.lengths, self.lower, self.upper, self._wrist(T), T[:3, :3], known=known)
         self._require(sc, T)
         return self._nearest_in(sc, T, q_ref, wts)[0]
 
@@ -532,12 +540,8 @@ class ArmarIK:
         Within the joint limits to LIMIT_TOL; returned as (q clipped into the limits, s, θ1);
         SolverError when there is none.
         """
-        tol, lo_l, hi_l = LIMIT_TOL, self._lower_list, self._upper_list
-        feasible = [
-            r
-            for r in results
-            if all(lo - tol <= x <= hi + tol for x, lo, hi in zip(r[3], lo_l, hi_l, strict=True))
-        ]
+        lo_l, hi_l = self._lower_list, self._upper_list
+        feasible = [r for r in results if _within_limits(r[3], lo_l, hi_l)]
         if not feasible:
             raise SolverError(
                 "nearest: no candidate on the feasible θ1 intervals "
@@ -545,7 +549,7 @@ class ArmarIK:
                 "joint limits (inconsistent scan); please report this pose"
             )
         val, t, s, q = min(feasible, key=lambda r: r[0])
-        return np.clip(np.array(q), self.lower, self.upper), int(s), float(t)
+        return np.array(clip_to_limits(q, lo_l, hi_l)), int(s), float(t)
 
     # -- the paper's elbow-height route (cross-check) ---------------------------------
     def elbow_height_intervals(self, T) -> list[tuple[float, float]]:
@@ -746,6 +750,13 @@ def _not_rigid(Ts: np.ndarray) -> np.ndarray:
     bad |= det <= 0
     bad |= np.abs(Ts[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) > _ORTHO_TOL
     return bad
+
+
+def _within_limits(q, lower, upper) -> bool:
+    """Say whether q (7 angles) is within the limits: LIMIT_TOL, widened for θ3, θ5 (conditioned_tol)."""
+    wide = LIMIT_TOL + conditioned_tol(math.sin(q[3]))
+    tols = (LIMIT_TOL, LIMIT_TOL, wide, LIMIT_TOL, wide, LIMIT_TOL, LIMIT_TOL)
+    return all(lo - tol <= x <= hi + tol for x, lo, hi, tol in zip(q, lower, upper, tols, strict=True))
 
 
 def _dot(a, b) -> float:

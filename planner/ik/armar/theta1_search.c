@@ -16,6 +16,10 @@
 #include <string.h>
 
 #define LIMIT_TOL 1e-10
+#define COND_GAIN 64.0 /* closed_form.COND_GAIN: θ3, θ5 tolerance near the stretched elbow */
+#define COND_CAP 1e-6
+#define WRAP_SLACK (LIMIT_TOL + COND_CAP) /* closed_form._WRAP_SLACK */
+#define ULP 2.220446049250313e-16
 #define EPS 1e-14
 #define SECTIONS 33
 #define BRACKET_TOL 1e-13
@@ -61,6 +65,15 @@ static double pymod(double x, double m) {
 }
 
 static double wrap(double x, double lo) { return lo - LIMIT_TOL + pymod(x - lo + LIMIT_TOL, TWO_PI); }
+
+/* closed_form._wrap35: θ3 and θ5 into [lo − WRAP_SLACK, lo − WRAP_SLACK + 2π) */
+static double wrap35(double x, double lo) { return lo - WRAP_SLACK + pymod(x - lo + WRAP_SLACK, TWO_PI); }
+
+/* closed_form.conditioned_tol: the extra limit tolerance of θ3 and θ5 at sin θ4 = s4 */
+static double conditioned_tol(double s4) {
+    double s2 = s4 * s4;
+    return s2 * COND_CAP <= COND_GAIN * ULP ? COND_CAP : COND_GAIN * ULP / s2;
+}
 
 /* min, max and clamp of numbers that are not NaN (fmin/fmax are library calls at -O2) */
 static inline double dmin(double a, double b) { return a < b ? a : b; }
@@ -125,8 +138,9 @@ static int forearm_and_wrist(const Pose *P, const Elbow *e, int s, int check, do
     double fx = (e->vx - lu * ux) / lf, fy = (e->vy - lu * uy) / lf, fz = (wz - lu * uz) / lf;
     double x2x = s2 * c1, x2y = s2 * s1, x2z = c2;
     double y3 = fx * x2x + fy * x2y + fz * x2z, x3 = -(fx * s1 - fy * c1);
-    double th3 = wrap(atan2(y3, x3), P->lo[2]);
-    if (check && th3 > P->hi[2] + LIMIT_TOL) return 0;
+    double th3 = wrap35(atan2(y3, x3), P->lo[2]);
+    double tol35 = LIMIT_TOL + conditioned_tol(s4);
+    if (check && !(th3 >= P->lo[2] - tol35 && th3 <= P->hi[2] + tol35)) return 0;
     double r3 = sqrt(x3 * x3 + y3 * y3);
     double c3 = r3 > 0.0 ? x3 / r3 : 1.0, s3 = r3 > 0.0 ? y3 / r3 : 0.0;
     double X3x = -s3 * x2x + c3 * s1, X3y = -s3 * x2y - c3 * c1, X3z = -s3 * x2z;
@@ -142,8 +156,8 @@ static int forearm_and_wrist(const Pose *P, const Elbow *e, int s, int check, do
     double oz = Z4x * R[0][1] + Z4y * R[1][1] + Z4z * R[2][1];
     double r5 = sqrt(ox * ox + oy * oy);
     double c5 = r5 > 0.0 ? -ox / r5 : 1.0, s5 = r5 > 0.0 ? -oy / r5 : 0.0;
-    double th5 = wrap(atan2(-oy, -ox), P->lo[4]);
-    if (check && th5 > P->hi[4] + LIMIT_TOL) return 0;
+    double th5 = wrap35(atan2(-oy, -ox), P->lo[4]);
+    if (check && !(th5 >= P->lo[4] - tol35 && th5 <= P->hi[4] + tol35)) return 0;
     double th6 = atan2(-oz, -c5 * ox - s5 * oy);
     if (check && (th6 < P->lo[5] - LIMIT_TOL || th6 > P->hi[5] + LIMIT_TOL)) return 0;
     double th7 = atan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay);
@@ -153,6 +167,20 @@ static int forearm_and_wrist(const Pose *P, const Elbow *e, int s, int check, do
     q[5] = th6;
     q[6] = th7;
     return 1;
+}
+
+/* closed_form.clip_to_limits: q (7) clipped into the limits in place, θ3 + θ5 kept where
+ * θ4 < 60° (the joint not clipped moves by the opposite of the other's change, within range) */
+static void clip_q(const Pose *P, double *q) {
+    double raw[7];
+    memcpy(raw, q, sizeof(raw));
+    for (int j = 0; j < 7; j++) q[j] = clamp(q[j], P->lo[j], P->hi[j]);
+    if (!(raw[3] < PI / 3)) return;
+    for (int j = 2; j <= 4; j += 2) {
+        int k = 6 - j;
+        double d = q[j] - raw[j];
+        if (d != 0.0 && q[k] == raw[k]) q[k] = clamp(raw[k] - d, P->lo[k], P->hi[k]);
+    }
 }
 
 /* closed_form.solve_scalar: the (0–2) solutions within the limits at θ1, clipped; count */
@@ -170,7 +198,7 @@ static int solve_at(const Pose *P, double th1, double (*sols)[7]) {
         q[0] = th1;
         q[1] = th2;
         q[3] = e.th4;
-        for (int j = 0; j < 7; j++) q[j] = clamp(q[j], P->lo[j], P->hi[j]);
+        clip_q(P, q);
         n++;
     }
     return n;
@@ -197,15 +225,18 @@ static double joint_margin(const Pose *P, int j, double x) {
 
 /* closed_form.scanned_margin: the smallest of those of θ3, θ5, θ6, θ7 */
 static double margin_of(const Pose *P, const double *q) {
-    double m = INFINITY;
-    for (int k = 0; k < 4; k++) m = dmin(m, joint_margin(P, SCANNED[k], q[SCANNED[k]]));
+    double m = INFINITY, extra = conditioned_tol(sin(q[3]));
+    for (int k = 0; k < 4; k++) m = dmin(m, joint_margin(P, SCANNED[k], q[SCANNED[k]]) + (k < 2 ? extra : 0.0));
     return m;
 }
 
-static int within(const Pose *P, const double *q, const int *joints, int n) {
+/* the joints within their limits to LIMIT_TOL, θ3's and θ5's widened by conditioned_tol(s4) */
+static int within(const Pose *P, const double *q, const int *joints, int n, double s4) {
+    double wide = LIMIT_TOL + conditioned_tol(s4);
     for (int k = 0; k < n; k++) {
         int j = joints[k];
-        if (!(q[j] >= P->lo[j] - LIMIT_TOL && q[j] <= P->hi[j] + LIMIT_TOL)) return 0;
+        double tol = (j == 2 || j == 4) ? wide : LIMIT_TOL;
+        if (!(q[j] >= P->lo[j] - tol && q[j] <= P->hi[j] + tol)) return 0;
     }
     return 1;
 }
@@ -228,14 +259,15 @@ static void evaluate_branch(const Pose *P, const Elbow *e, double th1, int s, Po
     q[3] = e->th4;
     pt->exists = 1;
     pt->ok = 0;
-    pt->base = within(P, q, CLOSED, 3);
+    pt->base = within(P, q, CLOSED, 3, e->s4);
     if (!pt->base) { /* the wrist is not needed where θ1, θ2 or θ4 already fail */
         q[2] = q[4] = q[5] = q[6] = NAN;
         return;
     }
     forearm_and_wrist(P, e, s, 0, q);
-    pt->ok = within(P, q, ALL, 7);
-    for (int k = 0; k < 4; k++) pt->mg[k] = joint_margin(P, SCANNED[k], q[SCANNED[k]]);
+    pt->ok = within(P, q, ALL, 7, e->s4);
+    double extra = conditioned_tol(e->s4);
+    for (int k = 0; k < 4; k++) pt->mg[k] = joint_margin(P, SCANNED[k], q[SCANNED[k]]) + (k < 2 ? extra : 0.0);
 }
 
 /* branch s at θ1 (s = 2: both, into pt[0] and pt[1]) */
@@ -387,7 +419,7 @@ static int vec_push(Vec *v, double x) {
 /* intervals.scan_theta1, grid part: breakpoints, then at least 3 cells between two of them
  * (step ≤ (θ1max − θ1min)/n_scan) where the closed-form conditions hold at their middle;
  * a window keeps the points of that same grid inside it, and its two ends */
-static int build_grid(const Pose *P, const double *window, int n_scan, Grid *g) {
+static int build_grid(const Pose *P, const double *window, int n_scan, const double *known, Grid *g) {
     double bps[32];
     int nb = breakpoints(P, bps);
     double step = (P->hi[0] - P->lo[0]) / n_scan;
@@ -427,16 +459,41 @@ static int build_grid(const Pose *P, const double *window, int n_scan, Grid *g) 
         th[k++] = hi_w;
         n = k;
     }
+    /* scan_theta1's known: a θ1 with a solution within the limits joins the grid */
+    if (known && g->th[0] < *known && *known < g->th[n - 1]) {
+        int i = n;
+        while (g->th[i - 1] > *known) i--;
+        if (g->th[i - 1] != *known) {
+            memmove(g->th + i + 1, g->th + i, (size_t)(n - i) * sizeof(double));
+            g->th[i] = *known;
+            n++;
+        }
+    }
     g->n = n;
     for (int i = 0; i < n; i++) evaluate(P, g->th[i], 2, &g->pt[2 * i]);
     return 1;
 }
 
+/* the margins of θ3, θ5, θ6, θ7 of branch s at θ1 as evaluate_branch gives them, also where θ1,
+ * θ2 or θ4 fail (which evaluate skips); NaN where the branch does not exist */
+static void margins_at(const Pose *P, double th1, int s, double *mg) {
+    Elbow e;
+    double q[7];
+    if (!elbow(P, th1, &e)) {
+        for (int i = 0; i < 4; i++) mg[i] = NAN;
+        return;
+    }
+    forearm_and_wrist(P, &e, s, 0, q);
+    double extra = conditioned_tol(e.s4);
+    for (int k = 0; k < 4; k++) mg[k] = joint_margin(P, SCANNED[k], q[SCANNED[k]]) + (k < 2 ? extra : 0.0);
+}
+
 /* intervals._section_search for one bracket [a, b] of branch s: maximize v = sign × (smallest
- * margin) by 33-point sections until a point of the opposite feasibility appears, or the
- * samples show v cannot reach 0; the points found are pushed onto hits */
+ * margin) by 33-point sections until a point of the opposite feasibility appears (a window:
+ * one with v ≥ END_SLACK), or the samples show v cannot reach that; the points of opposite
+ * feasibility found are pushed onto hits */
 static int section_search(const Pose *P, double a, double b, int s, double sign, Vec *hits) {
-    double pts[SECTIONS], val[SECTIONS];
+    double pts[SECTIONS], val[SECTIONS], mgs[SECTIONS][4];
     for (int round = 0; round < MAX_ROUNDS; round++) {
         int hit = 0;
         for (int k = 0; k < SECTIONS; k++) {
@@ -451,8 +508,10 @@ static int section_search(const Pose *P, double a, double b, int s, double sign,
             if (pt.base) {
                 double m = dmin(dmin(pt.mg[0], pt.mg[1]), dmin(pt.mg[2], pt.mg[3]));
                 val[k] = sign * m;
+                for (int i = 0; i < 4; i++) mgs[k][i] = pt.mg[i];
             } else {
                 val[k] = -INFINITY;
+                margins_at(P, pts[k], s, mgs[k]);
             }
         }
         int j = 0;
@@ -461,8 +520,22 @@ static int section_search(const Pose *P, double a, double b, int s, double sign,
         int jl = j > 0 ? j - 1 : 0, jr = j < SECTIONS - 1 ? j + 1 : SECTIONS - 1;
         double s1 = fabs(val[j] - val[jl]), s2 = fabs(val[jr] - val[j]);
         double change = fmax(isfinite(s1) ? s1 : 0.0, isfinite(s2) ? s2 : 0.0);
-        /* a maximum at a bracket end zooms into the end section: the peak can sit within it */
-        if (hit || !(val[j] + 2.0 * change >= 0.0) || !(b - a > BRACKET_TOL)) break;
+        /* a maximum at a bracket end zooms into the end section: the peak can sit within it;
+         * a window goes on until a point the end refinement accepts (val ≥ END_SLACK) */
+        int done = sign > 0 ? val[j] >= END_SLACK : hit;
+        double target = sign > 0 ? END_SLACK : 0.0;
+        int reach = val[j] + 2.0 * change >= target;
+        if (sign > 0 && !reach) { /* joint by joint (the smallest margin has kinks) */
+            int joints = 1;
+            for (int i = 0; i < 4; i++) {
+                double m0 = mgs[jl][i], m1 = mgs[j][i], m2 = mgs[jr][i];
+                double rise = dmax(fabs(m1 - m0), fabs(m2 - m1));
+                if (isnan(m0) || isnan(m1) || isnan(m2) || !(dmax(dmax(m0, m1), m2) + 2.0 * rise >= target))
+                    joints = 0;
+            }
+            reach = joints;
+        }
+        if (done || !reach || !(b - a > BRACKET_TOL)) break;
         double na = pts[jl], nb = pts[jr];
         a = na;
         b = nb;
@@ -470,7 +543,8 @@ static int section_search(const Pose *P, double a, double b, int s, double sign,
     return 1;
 }
 
-/* intervals._hidden_windows: cells where feasibility may differ from both ends (see there) */
+/* intervals._hidden_windows: cells where feasibility may differ from both ends (see there; the
+ * margins plus LIMIT_TOL, ≥ 0 where a joint counts as within its limits) */
 static int hidden_windows(const Pose *P, const Grid *g, Vec *hits) {
     int M = g->n;
     if (M < 2) return 1;
@@ -490,8 +564,8 @@ static int hidden_windows(const Pose *P, const Grid *g, Vec *hits) {
                 if (!(p0->base && p1->base)) continue;
                 int feas0 = 1, feas1 = 1;
                 for (int k = 0; k < 4; k++) {
-                    feas0 &= !(p0->mg[k] < 0.0);
-                    feas1 &= !(p1->mg[k] < 0.0);
+                    feas0 &= !(p0->mg[k] + LIMIT_TOL < 0.0);
+                    feas1 &= !(p1->mg[k] + LIMIT_TOL < 0.0);
                 }
                 if (pass == 0 ? (feas0 || feas1) : !(feas0 && feas1)) continue;
                 int cl = c > 0 ? c - 1 : 0, cr = c + 2 < M ? c + 1 : c;
@@ -500,9 +574,9 @@ static int hidden_windows(const Pose *P, const Grid *g, Vec *hits) {
                     /* S: the largest change of margin k over the cell and its two neighbours */
                     double S = dmax(dmax(d[cl][k], d[c][k]), d[cr][k]);
                     if (pass == 0) {
-                        int viol = p0->mg[k] < 0.0 || p1->mg[k] < 0.0;
-                        if (viol && !(dmax(p0->mg[k], p1->mg[k]) + 2.0 * S >= 0.0)) search = 0;
-                    } else if (dmin(p0->mg[k], p1->mg[k]) - 2.0 * S <= 0.0) {
+                        double m0 = p0->mg[k] + LIMIT_TOL, m1 = p1->mg[k] + LIMIT_TOL;
+                        if ((m0 < 0.0 || m1 < 0.0) && !(dmax(m0, m1) + 2.0 * S >= 0.0)) search = 0;
+                    } else if (dmin(p0->mg[k], p1->mg[k]) + LIMIT_TOL - 2.0 * S <= 0.0) {
                         search = 1;
                     }
                 }
@@ -656,10 +730,10 @@ static void scan_free(Scan *sc) {
     sc->iv[0] = sc->iv[1] = NULL;
 }
 
-static int run_scan(const Pose *P, const double *window, int n_scan, Scan *sc) {
+static int run_scan(const Pose *P, const double *window, int n_scan, const double *known, Scan *sc) {
     memset(sc, 0, sizeof(*sc));
     Vec hits = {0, 0, NULL};
-    int okay = build_grid(P, window, n_scan, &sc->g) && subdivide(P, &sc->g) && hidden_windows(P, &sc->g, &hits) &&
+    int okay = build_grid(P, window, n_scan, known, &sc->g) && subdivide(P, &sc->g) && hidden_windows(P, &sc->g, &hits) &&
                grid_insert(P, &sc->g, &hits);
     free(hits.v);
     if (!okay) return 0;
@@ -925,11 +999,12 @@ static int nearest_in(const Pose *P, const Scan *sc, const double *qr, const dou
     if (status == 0) {
         const Result *rs = results.v, *best = NULL;
         for (int i = 0; i < results.n; i++) /* the candidates within the limits only */
-            if (within(P, rs[i].q, ALL, 7) && (!best || rs[i].val < best->val)) best = &rs[i];
+            if (within(P, rs[i].q, ALL, 7, sin(rs[i].q[3])) && (!best || rs[i].val < best->val)) best = &rs[i];
         if (!best) {
             status = 2; /* intervals, but no candidate within the limits: an inconsistent scan */
         } else {
-            for (int j = 0; j < 7; j++) q_out[j] = clamp(best->q[j], P->lo[j], P->hi[j]);
+            memcpy(q_out, best->q, 7 * sizeof(double));
+            clip_q(P, q_out);
             info[0] = best->s;
             info[1] = best->t;
             info[2] = best->val;
@@ -967,7 +1042,7 @@ int armar_nearest(const double *T, const double *arm, const double *qr, const do
         int n1 = solve_at(&P, qr[0] - dd, sols);
         ns = n1 + solve_at(&P, qr[0] + dd, sols + n1);
     }
-    double window[2];
+    double window[2], known = ns ? sols[0][0] : 0.0; /* a feasible θ1: on the grid */
     int use_window = 0;
     if (ns && wt[0] > 0) {
         double bound = INFINITY;
@@ -982,13 +1057,13 @@ int armar_nearest(const double *T, const double *arm, const double *qr, const do
         use_window = 1;
     }
     Scan sc;
-    if (!run_scan(&P, use_window ? window : NULL, n_scan, &sc)) {
+    if (!run_scan(&P, use_window ? window : NULL, n_scan, ns ? &known : NULL, &sc)) {
         scan_free(&sc);
         return -1;
     }
     if (use_window && !sc.niv[0] && !sc.niv[1]) {
         scan_free(&sc);
-        if (!run_scan(&P, NULL, n_scan, &sc)) {
+        if (!run_scan(&P, NULL, n_scan, ns ? &known : NULL, &sc)) {
             scan_free(&sc);
             return -1;
         }
@@ -1007,7 +1082,7 @@ int armar_scan(const double *T, const double *arm, const double *window, int n_s
     Pose P;
     make_pose(T, arm, &P);
     Scan sc;
-    if (!run_scan(&P, window, n_scan, &sc)) {
+    if (!run_scan(&P, window, n_scan, NULL, &sc)) {
         scan_free(&sc);
         return -1;
     }
@@ -1030,7 +1105,11 @@ int armar_scan(const double *T, const double *arm, const double *window, int n_s
                 branch(&P, sc.g.th[i], s, full);
                 x = full;
             }
-            for (int j = 0; j < 7; j++) q[14 * i + 7 * s + j] = pt->exists ? clamp(x[j], P.lo[j], P.hi[j]) : NAN;
+            double *out = q + 14 * i + 7 * s;
+            memcpy(out, x, 7 * sizeof(double));
+            if (pt->exists) clip_q(&P, out);
+            else
+                for (int j = 0; j < 7; j++) out[j] = NAN;
         }
     }
     for (int s = 0; s < 2; s++)
@@ -1058,7 +1137,10 @@ void armar_solve_batch(int n, const double *Ts, const double *arm, const double 
         for (int s = 0; s < 2; s++) {
             double *out = q + 14 * i + 7 * s;
             ok[2 * i + s] = (unsigned char)pt[s].ok;
-            for (int j = 0; j < 7; j++) out[j] = pt[s].ok ? clamp(pt[s].q[j], P.lo[j], P.hi[j]) : NAN;
+            memcpy(out, pt[s].q, 7 * sizeof(double));
+            if (pt[s].ok) clip_q(&P, out);
+            else
+                for (int j = 0; j < 7; j++) out[j] = NAN;
         }
     }
 }
