@@ -375,6 +375,24 @@ def main() -> None:
         "21-object shelf has 231 world pairs. Unclipped within 20 µs there needs the world pairs "
         "evaluated in SIMD across objects (not done). Pruning `proxy_pairs` over the joint box "
         "(not done): no sound bound drops more than about 15 % of the rows (docs/collision.md).",
+        "- Instruction counts (valgrind callgrind, bookshelf_thin, 1000 random configurations, the "
+        "compiled kernel only): about 289 thousand instructions per call, 1,150 per exact pair; "
+        "against about 110 thousand cycles (45 µs at 2.45 GHz) that is 2.6 instructions per cycle, "
+        "so the time follows the instruction count and 20 µs needs about 2.3 times fewer. Per call: "
+        "the world pairs' own lines (world_minimum) 92 thousand (the plane bounds of the body's "
+        "spheres 29, the search for their least 21), `point_distance` 46 (twice per world pair: at "
+        "the ball centre, at the first row), the 21 self pairs 37, the Jacobian rows 33, the 3 × 3 "
+        "rotations of centres and normals 37, the candidate rows' transforms 10, the rest of "
+        "the per-pair loop 16, the kinematics 9.",
+        "- Tried and not kept (paired runs, load 2.3 to 3.5): skipping the second pass when the "
+        "next least bound is above the first row's distance, and one fused pass for the bounds, "
+        "their least and the next least (the per-pair loop's own instructions, without the "
+        "candidate rows and the kinematics, 231.0 million per 1000 calls before, 230.8 "
+        "and 231.4 million after: no change); one reciprocal instead of three to five divisions "
+        "per φ gradient, and `-march=native -ffp-contract=off` (AVX2, no FMA contraction): the "
+        "kernel's median on bookshelf_thin 44.6 to 47.0 µs before against 45.4 to 46.7 µs after, "
+        "no change beyond the noise. What remains is per-pair work that vectorizes only across "
+        "pairs: the world pairs of one body against all objects of one kind at once.",
         "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
         f"{load_after[0]:.2f} after.",
