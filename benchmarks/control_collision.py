@@ -192,15 +192,20 @@ def _pink(arm, cm, targets, steps: int) -> dict | None:
         times.append(time.perf_counter() - t0)
         Q.append(q.copy())
         V.append(v)
-    cpu = (time.thread_time() - cpu) / steps * 1e6
+    return _peer_row("pink SelfCollisionBarrier (daqp)", arm, cm, targets, cpu, cpus, times, Q, V)
+
+
+def _peer_row(name, arm, cm, targets, cpu0, cpus, times, Q, V) -> dict:
+    """The table row of a peer's rollout: step times [µs] (CPU from ``cpu0``), outcome."""
+    steps = len(times)
     step = np.array(times) * 1e6
     return {
-        "row": "pink SelfCollisionBarrier (daqp)",
+        "row": name,
         "cpu_median": float(np.median(cpus)) * 1e6,
         "median": float(np.median(step)),
         "mean": float(np.mean(step)),
         "p90": float(np.percentile(step, 90)),
-        "cpu": cpu,
+        "cpu": (time.thread_time() - cpu0) / steps * 1e6,
         "steps": steps,
         **_outcome(arm, cm, np.array(Q), np.array(V), targets, steps),
         "active": None,
@@ -280,22 +285,7 @@ def _mink(arm, cm, targets, steps: int) -> dict | None:
         times.append(time.perf_counter() - t0)
         Q.append(configuration.q.copy())
         V.append(v)
-    cpu = (time.thread_time() - cpu) / steps * 1e6
-    step = np.array(times) * 1e6
-    return {
-        "row": "mink CollisionAvoidanceLimit (daqp)",
-        "cpu_median": float(np.median(cpus)) * 1e6,
-        "median": float(np.median(step)),
-        "mean": float(np.mean(step)),
-        "p90": float(np.percentile(step, 90)),
-        "cpu": cpu,
-        "steps": steps,
-        **_outcome(arm, cm, np.array(Q), np.array(V), targets, steps),
-        "active": None,
-        "evaluations": None,
-        "exact": None,
-        "status": "",
-    }
+    return _peer_row("mink CollisionAvoidanceLimit (daqp)", arm, cm, targets, cpu, cpus, times, Q, V)
 
 
 def _breakdown(arm, cm, targets, steps: int) -> dict:
