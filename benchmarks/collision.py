@@ -391,7 +391,9 @@ def main() -> None:
         "and 231.4 million after: no change); one reciprocal instead of three to five divisions "
         "per φ gradient, and `-march=native -ffp-contract=off` (AVX2, no FMA contraction): the "
         "kernel's median on bookshelf_thin 44.6 to 47.0 µs before against 45.4 to 46.7 µs after, "
-        "no change beyond the noise. What remains is per-pair work that vectorizes only across "
+        "no change beyond the noise; the least of the bounds as a vectorized min reduction "
+        "(`#pragma omp simd`, `-fopenmp-simd`): 46.2 to 50.8 µs before against 48.1 to 65.0 µs "
+        "after (load 3.3 to 4). What remains is per-pair work that vectorizes only across "
         "pairs: the world pairs of one body against all objects of one kind at once.",
         "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
