@@ -14,6 +14,11 @@ writes it (rounded constants, q4's upper limit 0):
   branch at 4001 evenly spaced q7, each solution checked in ``solve_batch``), to 1e-9 rad
   (more on the rounded text: :func:`check_near_limits`).
 
+On pybullet's text, next to its continua (q4 within 1e-12 … 1e-6 of 0, the elbow's; q2 within
+1e-6 of 0, the shoulder's), ``nearest`` is checked against q, a numeric solve and the dense
+scan to 1e-9 rad (:func:`check_continuum`); both at once, with q_ref off q, is open (strict
+xfails with the measured cases), as are intervals with q2 and q5 within 1e-10 of limits.
+
 The strategy found, beyond the windows of test_ik_nearest_global's PANDA_OPEN: an interval of
 5e-11 rad round q's own q7 (q3, q5 within 1e-9 of their lower limits) that the hidden-window
 search, stopping at 1e-10 rad, stepped over, and two grid points 4e-16 rad apart that made
@@ -27,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import robot_urdf
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import planner as pl
@@ -105,16 +110,6 @@ def dense_min(ik, T, q_ref, n: int = 4001) -> float:
     return float(np.linalg.norm(Q[ok] - q_ref, axis=1).min()) if ok.any() else math.inf
 
 
-def open_family(ik, case) -> bool:
-    """Say whether the seed is in the open family (the strict xfails below), left out of the property.
-
-    On an arm whose q4 reaches 0: q4 within 1e-6 of the elbow's continuum, or within 1e-3
-    with the shoulder singular (q2 within 1e-6 of 0) too.
-    """
-    q = seed_configuration(ik, *case[:3])
-    return bool(ik.upper[3] == 0.0 and (abs(q[3]) < 1e-6 or (abs(q[1]) < 1e-6 and abs(q[3]) < 1e-3)))
-
-
 def check_near_limits(panda, case) -> None:
     """Check intervals and nearest at the seed of ``case``; ``panda`` = (PandaIK, rounded URDF?).
 
@@ -160,39 +155,156 @@ FOUND = {
 }  # fmt: skip
 
 
-@pytest.mark.xfail(strict=True, reason="open: q2 = 0 (shoulder) and q4 at the elbow's continuum at once")
-def test_open_shoulder_and_elbow_continuum(tmp_path):
-    """On pybullet's text, q1 = q2 = q3 = q7 = 0, q4 = −1e-5: nearest(T, q) is 1.7e-5 from q.
-
-    q4's upper limit is 0 there. Both continua at once (z3 = z1, and joint 5's axis 1e-5 from
-    the shoulder): the arm plane and the split of q1 + q3 are both ill-conditioned; the
-    Hypothesis property leaves this family out (q2 within 1e-6 of 0 and q4 within 1e-3 of 0
-    on that arm). The closed form at q7 = 0 exactly is 1.7e-5 off in q5 there, at
-    q7 = −8e-12 within 2e-10: which of the two nearest evaluates depends on the grid (main's,
-    with a pair of grid points under 1e-14 rad apart that this branch merges, reached the good
-    one).
-    """
+def _pybullet_ik(tmp_path) -> PandaIK:
     path = tmp_path / "pybullet.urdf"
     path.write_text(_pybullet(Path(robot_urdf("panda_description/urdf/panda.urdf")).read_text()))
-    ik = PandaIK(pl.robots.from_urdf(str(path), tip="panda_link8"))
+    return PandaIK(pl.robots.from_urdf(str(path), tip="panda_link8"))
+
+
+def test_shoulder_and_elbow_continuum(tmp_path):
+    """On pybullet's text, q1 = q2 = q3 = q7 = 0, q4 = −1e-5: nearest(T, q) is q (to 1e-10).
+
+    Both continua at once (z3 = z1, and joint 5's axis 1e-5 from the shoulder): the closed
+    form at q7 = 0 was 1.7e-5 off in q5 there (nearest answered 1.7e-5 from q); the local
+    solve from q_ref (:mod:`planner.ik.panda.continuum`) polishes it.
+    """
+    ik = _pybullet_ik(tmp_path)
     q = np.array([0.0, 0.0, 0.0, -1e-5, ik.lower[4] + 0.25 * (ik.upper[4] - ik.lower[4]), 0.925, 0.0])
-    assert np.linalg.norm(ik.nearest(ik.arm.fk(q), q) - q) <= 1e-8
+    assert np.linalg.norm(ik.nearest(ik.arm.fk(q), q) - q) <= 1e-10
 
 
-@pytest.mark.xfail(strict=True, reason="open: q4 on the elbow's continuum, q5 near its limit")
-def test_open_elbow_continuum_next_to_a_limit(tmp_path):
+def test_elbow_continuum_next_to_a_limit(tmp_path):
     """On pybullet's text, q4 = −1e-10, q5 1e-3 inside its upper limit, q_ref = q − 0.01 in q3.
 
-    nearest answers 0.077 from q_ref, q itself is 0.01 away: on the continuum the arm plane
-    is free and the search over it (PandaIK._free_nearest) misses the plane of q.
+    q is 0.01 from q_ref; nearest answered 0.077 (on the continuum the arm plane is free,
+    and the search over it, PandaIK._free_nearest, missed the plane of q).
     """
-    path = tmp_path / "pybullet.urdf"
-    path.write_text(_pybullet(Path(robot_urdf("panda_description/urdf/panda.urdf")).read_text()))
-    ik = PandaIK(pl.robots.from_urdf(str(path), tip="panda_link8"))
+    ik = _pybullet_ik(tmp_path)
     q = ik.lower + 0.5 * (ik.upper - ik.lower)
     q[1], q[3], q[4] = ik.lower[1] + 0.75 * (ik.upper[1] - ik.lower[1]), -1e-10, ik.upper[4] - 1e-3
     q_ref = q - 0.01 * np.eye(7)[2]
-    assert np.linalg.norm(ik.nearest(ik.arm.fk(q), q_ref) - q_ref) <= np.linalg.norm(q - q_ref) + 1e-8
+    assert np.linalg.norm(ik.nearest(ik.arm.fk(q), q_ref) - q_ref) <= np.linalg.norm(q - q_ref) + 1e-10
+
+
+# on pybullet's text, found by the strategy: (u, side, gap, noise) and what nearest answered
+# before the local solve next to the limits (q itself at distance 0)
+FOUND_ROUNDED = {
+    "q6_q7_at_upper": (
+        [0.5, 0.75, 0.25, 0.8515625, 0.75, 0.5, 0.5], [0, 0, 0, 0, 0, 1, 1],
+        [1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-10, 1e-11], [0.0] * 7,
+    ),  # 0.353
+    "q2_zero_q6_q7_at_upper": (
+        [0.5, 0.5, 0.25, 0.8515625, 0.75, 0.5, 0.5], [0, 0, 0, 0, 0, 1, 1],
+        [1e-3, 1e-3, 1e-3, 1e-3, 1e-3, 1e-10, 1e-11], [0.0] * 7,
+    ),  # 0.354
+    "q2_q5_at_limits": (
+        [0.5, 0.5, 0.375, 0.8485975, 0.5, 0.5, 0.5], [0, 1, 0, 0, -1, 0, 0],
+        [1e-3, 1e-10, 1e-3, 1e-3, 1e-11, 1e-3, 1e-3], [0.0] * 7,
+    ),  # 5.82
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(FOUND_ROUNDED))
+def test_found_on_the_rounded_text(tmp_path, name):
+    """nearest(T, q) is q (to 1e-10) at the cases of FOUND_ROUNDED: the local solve next to the limits."""
+    ik = _pybullet_ik(tmp_path)
+    q = seed_configuration(ik, *(np.array(x, dtype=float) for x in FOUND_ROUNDED[name][:3]))
+    assert np.linalg.norm(ik.nearest(ik.arm.fk(q), q) - q) <= 1e-10
+
+
+@pytest.mark.xfail(strict=True, reason="open: intervals on the rounded text, q2, q5 1e-10 from limits")
+def test_open_own_q7_with_q2_and_q5_at_limits(tmp_path):
+    """On pybullet's text, FOUND_ROUNDED["q2_q5_at_limits"]: intervals leave out q's own q7 = 0.
+
+    q2 1e-10 inside its upper limit, q5 1e-11 inside its lower: ``intervals`` is
+    [(−0.10130, −0.10114)] and ``solve(T, 0)`` is empty (the closed form of the ideal arm
+    puts a joint over its limit by more than LIMIT_TOL); nearest finds q by the local solve.
+    """
+    ik = _pybullet_ik(tmp_path)
+    q = seed_configuration(ik, *(np.array(x, dtype=float) for x in FOUND_ROUNDED["q2_q5_at_limits"][:3]))
+    assert any(lo - 1e-9 <= q[6] <= hi + 1e-9 for lo, hi in ik.intervals(ik.arm.fk(q)))
+
+
+@st.composite
+def continuum_seeds(draw):
+    """Draw (u (7,), q2 or None, q4 or None, noise (7,)) for one continuum on pybullet's text.
+
+    Either the elbow's, q4 = −10^[−12, −6] (the continuum is q4 = 0, its upper limit) with
+    |q2| ≥ 0.17; or the shoulder's, q2 = ±10^[−12, −6] or exactly 0, with q4 ≤ −0.15 (u the
+    position in each range, in [0.05, 0.95]); the noise 0 or at 0.01, 0.05, 0.3 rad per joint.
+    Both at once is open: :func:`test_open_both_continua_with_noise`.
+    """
+    u = np.array(draw(st.lists(st.floats(0.05, 0.95), min_size=7, max_size=7)))
+    q2 = q4 = None
+    if draw(st.booleans()):
+        q4 = -(10.0 ** draw(st.floats(-12.0, -6.0)))
+        u[1] = draw(st.sampled_from([0.05, 0.55])) + draw(st.floats(0.0, 0.4))
+    else:
+        q2 = draw(st.sampled_from([-1.0, 0.0, 1.0])) * 10.0 ** draw(st.floats(-12.0, -6.0))
+    scale = draw(st.sampled_from((0.0, 0.01, 0.05, 0.3)))
+    noise = scale * np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=7, max_size=7)))
+    return u, q2, q4, noise
+
+
+@pytest.fixture(scope="module")
+def pybullet_ik(tmp_path_factory):
+    return _pybullet_ik(tmp_path_factory.mktemp("pybullet"))
+
+
+@FAST
+@given(case=continuum_seeds())
+def test_nearest_at_the_continua_on_the_rounded_text(pybullet_ik, case):
+    """At q4 within 1e-12 … 1e-6 of the elbow's continuum (and q2 within 1e-6 of 0, or free).
+
+    nearest(T, q_ref) reproduces T by Pinocchio's FK, is within the limits, and is no
+    farther from q_ref (to 1e-9 rad) than q, than a numeric solve from q_ref
+    (``solve_numeric``, closed_form=False, to 1e-12: at both continua at once the
+    distance gained grows like the square root of the pose error allowed, 5e-5 rad at
+    1e-10), nor than any solution of the dense q7 scan.
+    """
+    ik = pybullet_ik
+    u, q2, q4, noise = case
+    q = ik.lower + u * (ik.upper - ik.lower)
+    q[1] = q[1] if q2 is None else q2
+    q[3] = q[3] if q4 is None else q4
+    check_continuum(ik, q, np.clip(q + noise, ik.lower, ik.upper))
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=continuum_seeds())
+def test_nearest_at_the_continua_on_the_rounded_text_many(pybullet_ik, case):
+    test_nearest_at_the_continua_on_the_rounded_text.hypothesis.inner_test(pybullet_ik, case)
+
+
+# both continua at once (q2 = 0, q4 = −1e-6), q_ref off q by 0.01 in some joints: the local
+# descent stalls where the two meet (found by the strategy; measured: nearest's distance to
+# q_ref 0.014141459 against the numeric solve's 0.014141293, and 0.017366 against q's 0.017321)
+BOTH_CONTINUA = {
+    "q5_q7_off": ([0.0, 0.0, 0.0, -1e-6, -1.44865, 1.8675, 0.0], [0, 0, 0, 0, 0.01, 0, 0.01]),
+    "q2_q5_q7_off": ([0.0, 0.0, 0.0, -1e-6, -1.44865, 1.8675, 0.0], [0, 0.01, 0, 0, 0.01, 0, 0.01]),
+}  # fmt: skip
+
+
+@pytest.mark.xfail(strict=True, reason="open: both continua at once (q2 = 0, q4 = −1e-6) with q_ref off q")
+@pytest.mark.parametrize("name", sorted(BOTH_CONTINUA))
+def test_open_both_continua_with_noise(pybullet_ik, name):
+    q, noise = (np.array(x) for x in BOTH_CONTINUA[name])
+    check_continuum(pybullet_ik, q, np.clip(q + noise, pybullet_ik.lower, pybullet_ik.upper))
+
+
+def check_continuum(ik, q, q_ref) -> None:
+    """Check nearest(fk(q), q_ref) against q, a numeric solve and the dense scan (1e-9 rad)."""
+    T = ik.arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    F = ik.arm.fk(s)
+    assert np.linalg.norm(F[:3, 3] - T[:3, 3]) <= 1e-9 and np.abs(F[:3, :3] - T[:3, :3]).max() <= 1e-9
+    assert np.all(s >= ik.lower) and np.all(s <= ik.upper)
+    d = float(np.linalg.norm(s - q_ref))
+    assert d <= float(np.linalg.norm(q - q_ref)) + 1e-9, (q.tolist(), q_ref.tolist(), d)
+    n = pl.ik.solve_numeric(ik.arm, T, q_ref, closed_form=False, tol=1e-12)
+    assert d <= float(np.linalg.norm(n - q_ref)) + 1e-9, (q.tolist(), q_ref.tolist(), d)
+    assert d <= dense_min(ik, T, q_ref) + 1e-9, (q.tolist(), q_ref.tolist(), d)
 
 
 @pytest.mark.parametrize("name", sorted(FOUND))
@@ -205,7 +317,6 @@ def test_found_cases(name, tip):
 @FAST
 @given(case=near_limit_seeds())
 def test_nearest_and_intervals_next_to_the_limits(panda, case):
-    assume(not open_family(panda[0], case))
     check_near_limits(panda, case)
 
 
@@ -213,5 +324,4 @@ def test_nearest_and_intervals_next_to_the_limits(panda, case):
 @SLOW
 @given(case=near_limit_seeds())
 def test_nearest_and_intervals_next_to_the_limits_many(panda, case):
-    assume(not open_family(panda[0], case))
     check_near_limits(panda, case)

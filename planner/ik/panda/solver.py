@@ -42,6 +42,7 @@ from planner.ik.panda.closed_form import (
     shoulder_sum,
     split_shoulder,
 )
+from planner.ik.panda.continuum import ContinuumRefiner
 from planner.ik.panda.intervals import N_GRID, Scan, evaluate, merge_intervals, scan
 from planner.ik.panda.structure import PandaParams, describe, recognize
 from planner.ik.verification import verified_rows
@@ -97,6 +98,7 @@ class PandaIK:
         self._tol_gain = (_DEFECT_GAIN * reach, _DEFECT_GAIN)
         self._c = native.search_for(params, arm, (_FK_TOL, *self._tol_gain)) if compiled else None
         self._inner: dict[float, PandaIK] = {}  # margin → this solver with shrunk limits (see nearest)
+        self._refiner = ContinuumRefiner(arm, self.lower, self.upper, params.elbow_singular, self._passes)
 
     @property
     def compiled(self) -> bool:
@@ -286,7 +288,11 @@ class PandaIK:
         |q7 − q_ref,7| ≤ √(U / w_7). Raises :class:`Unreachable` when there is no solution.
         (Compiled, Brent's method replaces the golden sections, and a search whose bracket's
         cell lower bound of D exceeds the best distance found so far is skipped: see
-        :mod:`planner.ik.panda.native`.)
+        :mod:`planner.ik.panda.native`.) Next to the shoulder's or the elbow's continuum or to
+        a limit (q_ref or the answer: |sin q2| < 1e-3, |q4 − q4*| < 1e-2, a joint within 1e-6
+        of a limit), where the closed form is ill-conditioned, a local solve on the arm's own
+        kinematics from q_ref and from the answer also runs and a checked, nearer result
+        replaces the answer (:mod:`planner.ik.panda.continuum`).
 
         ``margin`` [rad] ≥ 0 keeps every joint at least that far inside its limits: the
         same search with every range shrunk by ``margin`` at both ends; when no solution
@@ -313,7 +319,7 @@ class PandaIK:
             # one call: C tests T and q_ref as as_pose and check_q do (else they run and say why)
             status, q, _, _ = c.nearest(T, q_ref, None, N_GRID, pose_tol=_POSE_TOL, q_bound=MAX_MAGNITUDE)
             if status == 0:
-                return q
+                return self._continuum(T, q_ref, q, None)
             if status == 1:
                 raise Unreachable(self.why_unreachable(T))
             if status == 3:  # no candidate passed the check: the NumPy search's, else SolverError
@@ -340,7 +346,17 @@ class PandaIK:
         q, _, _, checked = self._nearest(T, q_ref, wts)
         if not checked and self._c is not None:
             q, _, _, checked = self.reference()._nearest(T, q_ref, wts)
-        return q if checked else self._verified(T, q, "nearest")
+        q = q if checked else self._verified(T, q, "nearest")
+        return self._continuum(T, q_ref, q, wts)
+
+    def _continuum(self, T, q_ref, q, wts) -> np.ndarray:
+        """Return the checked answer q, or a nearer one of the local solve next to a continuum.
+
+        Only when q_ref or q is next to the shoulder's or the elbow's continuum
+        (:class:`.continuum.ContinuumRefiner`: every result passes the answer check).
+        """
+        ref = self._refiner
+        return ref.nearest(T, q_ref, q, wts) if ref.near(q) or ref.near(q_ref) else q
 
     def _shrunk(self, margin) -> PandaIK:
         """Return this solver with every joint range shrunk by ``margin`` rad at both ends (cached)."""

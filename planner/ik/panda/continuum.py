@@ -1,0 +1,104 @@
+"""The Panda's nearest solution next to its continua, by a certified local solve.
+
+Two continua: the shoulder's (q2 = 0: z3 = z1, only q1 + q3 is determined) and, on an arm
+whose q4 reaches it, the elbow's (joint 5's axis through the shoulder: at q4 = q4* every arm
+plane ψ holds, ``PandaParams.elbow_singular``). Next to them the closed form is
+ill-conditioned (the arm plane is determined only to ~ε / |q4 − q4*|, the split of q1 + q3
+to ~ε / |sin q2|): on a URDF written with rounded constants the ideal arm's closed form is
+then up to 1e-5 rad off, and a joint next to its limit can be computed over it, which drops
+the branch. There the nearest solution to q_ref,
+
+    q* = argmin Σ w_j (q_j − q_ref,j)²   s.t.   T(q) = T*,   lower ≤ q ≤ upper,
+
+is also sought locally on the arm's own kinematics (:class:`planner.ik.polish.Polisher`):
+
+* from q_ref clipped into the limits: Newton onto T(q) = T* (a near q_ref reaches the
+  family of q_ref's arm plane and split), then the descent along the solutions to the
+  locally nearest one;
+* from the closed form's answer: the same polish and descent (its accuracy to 1e-12).
+
+Each result is a candidate only when it passes the solver's answer check (within the
+limits, T(q) reproduces T* by forward kinematics): the nearest of the candidates and the
+closed form's answer is returned. It runs when q_ref or the answer has |sin q2| <
+:data:`NEAR_SHOULDER` or |q4 − q4*| < :data:`NEAR_CONTINUUM`; elsewhere nothing here runs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner.ik.polish import Polisher
+
+__all__ = ["NEAR_CONTINUUM", "NEAR_LIMIT", "NEAR_SHOULDER", "ContinuumRefiner"]
+
+NEAR_CONTINUUM = 1e-2  # rad: |q4 − q4*| of q_ref or of the answer below this: the local solve runs
+NEAR_SHOULDER = 1e-3  # |sin q2| of q_ref or of the answer below this: the local solve runs
+NEAR_LIMIT = 1e-6  # rad: a joint of q_ref or of the answer this close to a limit: the local solve runs
+_POLISHED_TOL = 5e-13  # ‖e‖ [m, rad] a polished start must reach before its descent
+_PATIENCE = 20  # Newton iterations without halving ‖e‖ before a polish stops (slow at a singularity)
+
+
+class ContinuumRefiner:
+    """The local solve of the nearest problem next to the continua (module docstring).
+
+    Parameters
+    ----------
+    arm : Arm
+        The arm (its forward kinematics is the truth).
+    lower, upper : ndarray (7,)
+        The limits [rad] the answers keep (the solver's, maybe shrunk by a margin).
+    elbow : tuple of float
+        The q4 values [rad] of the elbow's continuum (``PandaParams.elbow_singular``).
+    passes : callable
+        The solver's answer check: (Ts (N, 4, 4), Q (N, k, 7)) → (N, k) bool.
+    """
+
+    def __init__(self, arm, lower: np.ndarray, upper: np.ndarray, elbow: tuple[float, ...], passes):
+        self.elbow = np.array(elbow, dtype=float)
+        self.lower, self.upper = lower, upper
+        self._passes = passes
+        self._arm = arm
+        self._polisher: Polisher | None = None  # built at the first local solve
+
+    def near(self, q: np.ndarray) -> bool:
+        """Return whether the local solve runs for q (7,): next to a continuum or a limit.
+
+        |sin q2| < :data:`NEAR_SHOULDER`, |q4 − q4*| < :data:`NEAR_CONTINUUM`, or a joint
+        within :data:`NEAR_LIMIT` of a limit.
+        """
+        if abs(math.sin(q[1])) < NEAR_SHOULDER or self.at_limit(q):
+            return True
+        return bool(self.elbow.size) and float(np.min(np.abs(q[3] - self.elbow))) < NEAR_CONTINUUM
+
+    def at_limit(self, q: np.ndarray) -> bool:
+        """Return whether a joint of q (7,) is within :data:`NEAR_LIMIT` of a limit (or outside)."""
+        return bool(np.any(q - self.lower < NEAR_LIMIT) or np.any(self.upper - q < NEAR_LIMIT))
+
+    def nearest(self, T: np.ndarray, q_ref: np.ndarray, q: np.ndarray, wts) -> np.ndarray:
+        """Return the nearest to q_ref of q (a checked answer) and the local solves' results.
+
+        T (4, 4) the pose, q_ref (7,), q (7,) [rad], wts (7,) or None (all 1). A local
+        result replaces q only when it passes the answer check and is strictly nearer.
+        """
+        w = np.ones(7) if wts is None else wts
+        best, best_d = q, float(np.sum(w * (q - q_ref) ** 2))
+        for start in (np.clip(q_ref, self.lower, self.upper), q):
+            r = self._local(T, start, q_ref, wts)
+            if r is not None:
+                d = float(np.sum(w * (r - q_ref) ** 2))
+                if d < best_d:
+                    best, best_d = r, d
+        return best
+
+    def _local(self, T: np.ndarray, start: np.ndarray, q_ref: np.ndarray, wts) -> np.ndarray | None:
+        """Return Newton from start onto T, descended toward q_ref, when it passes the check; else None."""
+        if self._polisher is None:
+            self._polisher = Polisher(self._arm.with_limits(lower=self.lower, upper=self.upper))
+        r, err = self._polisher.polish(T, start, patience=_PATIENCE)
+        if not err <= _POLISHED_TOL:
+            return None
+        r = self._polisher.descend(T, r, q_ref, weights=wts, tol=max(_POLISHED_TOL, 1.001 * err))
+        r = np.clip(r, self.lower, self.upper)
+        return r if self._passes(T[None], r[None, None])[0, 0] else None
