@@ -251,7 +251,7 @@ def pybullet_ik(tmp_path_factory):
     return _pybullet_ik(tmp_path_factory.mktemp("pybullet"))
 
 
-@FAST
+@settings(FAST, max_examples=40)
 @given(case=continuum_seeds())
 def test_nearest_at_the_continua_on_the_rounded_text(pybullet_ik, case):
     """At q4 within 1e-12 … 1e-6 of the elbow's continuum (and q2 within 1e-6 of 0, or free).

@@ -20,12 +20,14 @@ is also sought locally on the arm's own kinematics (:class:`planner.ik.polish.Po
 Each result is a candidate only when it passes the solver's answer check (within the
 limits, T(q) reproduces T* by forward kinematics): the nearest of the candidates and the
 closed form's answer is returned. It runs when q_ref or the answer has |sin q2| <
-:data:`NEAR_SHOULDER` or |q4 − q4*| < :data:`NEAR_CONTINUUM`; elsewhere nothing here runs.
+:data:`NEAR_SHOULDER` or |q4 − q4*| < :data:`NEAR_CONTINUUM`, or q_ref has a joint within
+:data:`NEAR_LIMIT` of a limit; elsewhere nothing here runs.
 """
 
 from __future__ import annotations
 
 import math
+from operator import sub
 
 import numpy as np
 
@@ -56,25 +58,28 @@ class ContinuumRefiner:
     """
 
     def __init__(self, arm, lower: np.ndarray, upper: np.ndarray, elbow: tuple[float, ...], passes):
-        self.elbow = np.array(elbow, dtype=float)
+        self._elbow = tuple(float(e) for e in elbow)
         self.lower, self.upper = lower, upper
+        self._lower, self._upper = lower.tolist(), upper.tolist()  # Python floats for runs()
         self._passes = passes
         self._arm = arm
         self._polisher: Polisher | None = None  # built at the first local solve
 
-    def near(self, q: np.ndarray) -> bool:
-        """Return whether the local solve runs for q (7,): next to a continuum or a limit.
+    def runs(self, q_ref: np.ndarray, q: np.ndarray) -> bool:
+        """Return whether the local solve runs for q_ref (7,) and the answer q (7,).
 
-        |sin q2| < :data:`NEAR_SHOULDER`, |q4 − q4*| < :data:`NEAR_CONTINUUM`, or a joint
-        within :data:`NEAR_LIMIT` of a limit.
+        When q_ref or q is next to a continuum (|sin q2| < :data:`NEAR_SHOULDER`, |q4 − q4*| <
+        :data:`NEAR_CONTINUUM`) or q_ref has a joint within :data:`NEAR_LIMIT` of a limit (not
+        the answer: a nearest answer often rests on a limit). In Python floats: it runs on
+        every call of ``nearest``.
         """
-        if abs(math.sin(q[1])) < NEAR_SHOULDER or self.at_limit(q):
+        r = q_ref.tolist()
+        a1, a3 = q.item(1), q.item(3)
+        if abs(math.sin(r[1])) < NEAR_SHOULDER or abs(math.sin(a1)) < NEAR_SHOULDER:
             return True
-        return bool(self.elbow.size) and float(np.min(np.abs(q[3] - self.elbow))) < NEAR_CONTINUUM
-
-    def at_limit(self, q: np.ndarray) -> bool:
-        """Return whether a joint of q (7,) is within :data:`NEAR_LIMIT` of a limit (or outside)."""
-        return bool(np.any(q - self.lower < NEAR_LIMIT) or np.any(self.upper - q < NEAR_LIMIT))
+        if self._elbow and any(min(abs(r[3] - e), abs(a3 - e)) < NEAR_CONTINUUM for e in self._elbow):
+            return True
+        return min(min(map(sub, r, self._lower)), min(map(sub, self._upper, r))) < NEAR_LIMIT
 
     def nearest(self, T: np.ndarray, q_ref: np.ndarray, q: np.ndarray, wts) -> np.ndarray:
         """Return the nearest to q_ref of q (a checked answer) and the local solves' results.

@@ -289,8 +289,8 @@ class PandaIK:
         (Compiled, Brent's method replaces the golden sections, and a search whose bracket's
         cell lower bound of D exceeds the best distance found so far is skipped: see
         :mod:`planner.ik.panda.native`.) Next to the shoulder's or the elbow's continuum or to
-        a limit (q_ref or the answer: |sin q2| < 1e-3, |q4 − q4*| < 1e-2, a joint within 1e-6
-        of a limit), where the closed form is ill-conditioned, a local solve on the arm's own
+        a limit (q_ref or the answer: |sin q2| < 1e-3, |q4 − q4*| < 1e-2; q_ref: a joint within
+        1e-6 of a limit), where the closed form is ill-conditioned, a local solve on the arm's own
         kinematics from q_ref and from the answer also runs and a checked, nearer result
         replaces the answer (:mod:`planner.ik.panda.continuum`).
 
@@ -352,11 +352,11 @@ class PandaIK:
     def _continuum(self, T, q_ref, q, wts) -> np.ndarray:
         """Return the checked answer q, or a nearer one of the local solve next to a continuum.
 
-        Only when q_ref or q is next to the shoulder's or the elbow's continuum
-        (:class:`.continuum.ContinuumRefiner`: every result passes the answer check).
+        Only when q_ref or q is next to the shoulder's or the elbow's continuum, or q_ref next
+        to a limit (:class:`.continuum.ContinuumRefiner`: every result passes the answer check).
         """
         ref = self._refiner
-        return ref.nearest(T, q_ref, q, wts) if ref.near(q) or ref.near(q_ref) else q
+        return ref.nearest(T, q_ref, q, wts) if ref.runs(q_ref, q) else q
 
     def _shrunk(self, margin) -> PandaIK:
         """Return this solver with every joint range shrunk by ``margin`` rad at both ends (cached)."""
