@@ -237,7 +237,7 @@ def near_check(arm, ik, case) -> None:
     q = configuration(arm, u, edge, gap)
     # θ2, θ6 kept ≥ 0.2 rad from 0 (aligned axes) and θ4 ≥ 0.3 (beyond the stretched elbow's
     # band of planner/ik/near.py, 0.2 rad on this file), where NearIK at limits is open
-    # (NEAR_OPEN, test_near_open_singular_at_limits)
+    # (NEAR_OPEN, test_near_aligned_corner)
     for j, least in ((1, 0.2), (3, 0.3), (5, 0.2)):
         if abs(q[j]) < least:
             q[j] = math.copysign(least, q[j] if q[j] != 0.0 else 1.0)
@@ -252,19 +252,21 @@ def near_check(arm, ik, case) -> None:
 # docs/closed_forms.md, "Next to the joint limits")
 NEAR_FAMILY = at_limits(free=(3,))
 NEAR_OPEN = {
-    # θ1, θ4, θ5 on their lower limits, θ7 on its upper one, θ6 −0.03 (axes 5 and 7 nearly
-    # aligned): 5.50 rad farther than q
-    "elbow_and_wrist_limits": (
-        [-2.9667999999, -1.8251067592137973, -2.230758392081472, -2.0941999999989998, -2.9667,
-         -0.029469419123714147, 3.054099],
-        [-2.9629695750418388, -1.8876190987380204, -2.186762991193279, -2.038045642174368,
-         -2.9202309784830787, 0.2114788447727335, 3.0541],
-    ),
     # θ1 on its upper, θ2 on its lower limit, θ4 = 0.2 at the stretched elbow's band: 4.17 rad
     # farther than q (0.01)
     "band_and_two_limits": (
         [2.9668, -2.0942, 0.0, 0.2, -2.2251000000000003, -1.8324249999999997, 0.0],
         [2.9668, -2.0942, 0.0, 0.2, -2.2251000000000003, -1.8224249999999997, 0.0],
+    ),
+}  # fmt: skip
+NEAR_FIXED = {
+    # θ1, θ4, θ5 on their lower limits, θ7 on its upper one, θ6 −0.03 (axes 5 and 7 nearly
+    # aligned): was 5.50 rad farther than q (the local solve's polish stalled at ~1e-12)
+    "elbow_and_wrist_limits": (
+        [-2.9667999999, -1.8251067592137973, -2.230758392081472, -2.0941999999989998, -2.9667,
+         -0.029469419123714147, 3.054099],
+        [-2.9629695750418388, -1.8876190987380204, -2.186762991193279, -2.038045642174368,
+         -2.9202309784830787, 0.2114788447727335, 3.0541],
     ),
 }  # fmt: skip
 
@@ -293,6 +295,24 @@ def test_near_open_cases(near_case, name):
     assert np.linalg.norm(ik.nearest(arm.fk(q), q_ref) - q_ref) <= np.linalg.norm(q - q_ref) + 1e-9
 
 
+@pytest.mark.parametrize("name", sorted(NEAR_FIXED))
+def test_near_fixed_cases(near_case, name):
+    """nearest(fk(q), q_ref) reproduces the pose within the limits and is no farther from q_ref than q."""
+    arm, ik = near_case
+    q, q_ref = (np.array(x) for x in NEAR_FIXED[name])
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert_solves(arm, T, s)
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-9
+
+
+def assert_solves(arm, T, s) -> None:
+    """S is within the limits and reproduces T by the arm's forward kinematics to 1e-12."""
+    F = arm.fk(s)
+    assert np.abs(F[:3, 3] - T[:3, 3]).max() <= 1e-12 and np.abs(F[:3, :3] - T[:3, :3]).max() <= 1e-12
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper)
+
+
 def near_singular_corner(arm, edge) -> np.ndarray:
     """Return q with θ2 = θ4 = θ6 = 0 (stretched, both triples aligned), the joints in edge on limits."""
     lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
@@ -302,23 +322,108 @@ def near_singular_corner(arm, edge) -> np.ndarray:
     return np.where(edge < 0, lo, np.where(edge > 0, hi, q))
 
 
-@pytest.mark.xfail(strict=True, reason="open: NearIK at the triply singular configuration on limits")
-def test_near_open_singular_at_limits(near_case):
-    """θ2 = θ4 = θ6 = 0 with θ1, θ5 on their lower limits: nearest answers 3.48 from q_ref (q: 0.01)."""
+def test_near_singular_at_limits(near_case):
+    """θ2 = θ4 = θ6 = 0 with θ1, θ5 on their lower limits: nearest is no farther than q (0.01).
+
+    It answered 3.48 rad from q_ref: every seed's polish stalled at ~1e-12 (a singular root);
+    the aligned corner's seed (NearIK._aligned_seeds) and undamped Gauss–Newton reach it.
+    """
     arm, ik = near_case
     q = near_singular_corner(arm, [-1, 0, 0, 0, -1, 0, 0])
     q_ref = q + np.array([0, 0, 0, 0, 0, 0, 0.01])
-    assert np.linalg.norm(ik.nearest(arm.fk(q), q_ref) - q_ref) <= 0.01 + 1e-9
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert_solves(arm, T, s)
+    assert np.linalg.norm(s - q_ref) <= 0.01 + 1e-9
 
 
-@pytest.mark.xfail(
-    strict=True, raises=pl.errors.SolverError, reason="open: the numeric fallback fails to polish"
-)
-def test_near_open_singular_at_limits_raises(near_case):
-    """θ2 = θ4 = θ6 = 0 with θ1 on its lower and θ3 on its upper limit: SolverError (on main too)."""
+def test_near_singular_at_limits_solved(near_case):
+    """θ2 = θ4 = θ6 = 0 with θ1 on its lower and θ3 on its upper limit: solved, no farther than q.
+
+    It raised SolverError: the numeric IK's answer stalled at 2e-12 under the polish's damping.
+    """
     arm, ik = near_case
     q = near_singular_corner(arm, [-1, 0, 1, 0, 0, 0, 0])
-    ik.nearest(arm.fk(q), q + np.array([0, 0, 0, 0, 0, 0, 0.01]))
+    q_ref = q + np.array([0, 0, 0, 0, 0, 0, 0.01])
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert_solves(arm, T, s)
+    assert np.linalg.norm(s - q_ref) <= 0.01 + 1e-9
+
+
+@st.composite
+def aligned_corner(draw):
+    """Draw (u, edge, bend, noise): θ2, θ4, θ6 = bend within 0 … 1e-6 of 0, 1–3 odd joints on limits.
+
+    u, edge and noise as in :func:`at_limits` (the odd joints at u or on the limit edge).
+    """
+    u = np.array(draw(st.lists(st.floats(0.01, 0.99), min_size=7, max_size=7)))
+    edge = np.zeros(7, dtype=int)
+    for j in draw(st.lists(st.sampled_from([0, 2, 4, 6]), min_size=1, max_size=3, unique=True)):
+        edge[j] = draw(st.sampled_from([-1, 1]))
+    small = st.sampled_from([0.0, 1e-12, 1e-10, 1e-8, 1e-6])
+    bend = np.array([draw(st.sampled_from([-1.0, 1.0])) * draw(small) for _ in range(3)])
+    scale = draw(st.sampled_from([0.0, 0.01, 0.3]))
+    noise = scale * np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=7, max_size=7)))
+    return u, edge, bend, noise
+
+
+def aligned_check(arm, ik, case, slack: float) -> None:
+    """nearest(fk(q), q_ref) solves the pose and is within (1 + slack) of q's distance from q_ref."""
+    u, edge, bend, noise = case
+    q = configuration(arm, u, edge, np.zeros(7))
+    q[[1, 3, 5]] = bend
+    T = arm.fk(q)
+    q_ref = np.clip(q + noise, arm.lower, arm.upper)
+    s = ik.nearest(T, q_ref)
+    assert_solves(arm, T, s)
+    d = float(np.linalg.norm(q - q_ref))
+    assert np.linalg.norm(s - q_ref) <= (1.0 + slack) * d + 1e-9, (q.tolist(), q_ref.tolist())
+
+
+# The aligned corner (issue 18, family 3): every pose is solved (it raised SolverError or
+# answered radians away); the answer is within 2 % of q's distance from q_ref (the descent
+# stops up to ~1 % short of the constrained minimum there: test_near_aligned_corner_exact)
+@settings(FAST, max_examples=4)
+@given(case=aligned_corner())
+def test_near_aligned_corner(near_case, case):
+    aligned_check(*near_case, case, 0.02)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="open: the descent at the aligned corner stops up to ~1 % short")
+@SLOW
+@given(case=aligned_corner())
+def test_near_aligned_corner_exact(near_case, case):
+    aligned_check(*near_case, case, 0.0)
+
+
+@settings(FAST, max_examples=5)
+@given(
+    u=st.lists(st.floats(0.05, 0.95), min_size=7, max_size=7),
+    offset=st.lists(st.floats(-1e-3, 1e-3), min_size=7, max_size=7),
+)
+def test_polisher_finish_reaches_the_pose(near_case, u, offset):
+    """Polisher.finish from q + offset (≤ 1e-3 rad) reproduces fk(q) to 1e-12 by Pinocchio's FK."""
+    arm, ik = near_case
+    q = configuration(arm, np.array(u), np.zeros(7, dtype=int), np.zeros(7))
+    T = arm.fk(q)
+    s, err = ik._polisher.finish(T, q + np.array(offset))
+    assert err <= 1e-13
+    assert_solves(arm, T, s)
+
+
+def test_polisher_finish_at_the_singular_root(near_case):
+    """At the aligned corner (θ2 = θ4 = θ6 = 0, θ1 and θ3 on limits) finish from q_ref reaches the pose.
+
+    The damped polish from the numeric IK's answer there stalled at 2e-12 (the SolverError of
+    test_near_singular_at_limits_solved).
+    """
+    arm, ik = near_case
+    q = near_singular_corner(arm, [-1, 0, 1, 0, 0, 0, 0])
+    T = arm.fk(q)
+    s, _ = ik._polisher.finish(T, np.clip(q + np.array([0, 0, 0, 0, 0, 0, 0.01]), arm.lower, arm.upper))
+    assert_solves(arm, T, s)
 
 
 def test_near_seeds_from_the_widened_ideal_arm(near_case):

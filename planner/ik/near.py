@@ -75,6 +75,7 @@ _STARTS = 8  # ... and of those the nearest this many descended
 _BENDS = 6  # elbow angles across the stretched elbow's band that seed it there
 _WIDEN_GAIN = 32.0  # the widened ideal arm's ranges: this times the deviation more at each end ...
 _WIDEN_CAP = 0.05  # rad ... up to this
+_ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -317,6 +318,22 @@ def nearest_ideal(arm) -> tuple[NearStructure | None, str]:
     return NearStructure(kind, ideal, dev), ""
 
 
+def _aligned_axis(arm) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Return (u (3,), s (4,), M0 (4, 4)) when the odd joints' axes lie on one line u at q = 0, else None.
+
+    s_j = ω_j · u = ±1 (j = 1, 3, 5, 7), M0 the home pose; "on one line" within :data:`NEAR_TOL`
+    (angles [rad] and the points' distances from the first axis [m]).
+    """
+    om, p, M, _ = joint_lines(arm)
+    u = om[0]
+    sense = np.array([float(np.sign(om[j] @ u)) for j in (0, 2, 4, 6)])
+    for j in (2, 4, 6):
+        off = p[j] - p[0]
+        if np.linalg.norm(np.cross(om[j], u)) > NEAR_TOL or np.linalg.norm(off - (off @ u) * u) > NEAR_TOL:
+            return None
+    return u, sense, M
+
+
 # -- the solver ------------------------------------------------------------------------------
 class NearIK:
     """Closed-form IK of an arm near a known structure: the ideal arm's answers, polished on the arm.
@@ -372,6 +389,7 @@ class NearIK:
         self._hold = {"armar": 0, "panda": 6, "srs": None}[near.kind]
         self._wide: list = []  # [] before the first use, then [the widened ideal solver or None]
         self._polisher = Polisher(arm)
+        self._axis = _aligned_axis(arm) if near.kind == "srs" else None
         reach = float(sum(np.linalg.norm(j.placement[:3, 3]) for j in arm.joints))
         self._gain = (
             _DEFECT_GAIN * (reach + float(np.linalg.norm(arm.tip_placement[:3, 3])) + 1.0),
@@ -422,20 +440,26 @@ class NearIK:
     def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights) -> np.ndarray:
         """Return the numeric IK's answer from q_ref, polished and checked.
 
-        Its Unreachable (a proof) and NotConverged pass on.
+        Where Newton's polish stalls on it (a singular root), :meth:`Polisher.finish` from it,
+        then from q_ref; SolverError when none passes the check. Its Unreachable (a proof) and
+        NotConverged pass on.
         """
         from planner.ik.numeric import solve_numeric
 
         q = solve_numeric(self.arm, T, q_ref, closed_form=False)
         q = self._polisher.descend(T, q, q_ref, weights=weights, tol=0.1 * POSE_TOL)
         fixed = self._polished(T, q[None], hold=False)
-        if not len(fixed):
-            raise SolverError(
-                "NearIK: the numeric IK's answer does not polish to 1e-12 on the arm; "
-                "please report this pose",
-                solver="NearIK",
-            )
-        return fixed[0]
+        if len(fixed):
+            return fixed[0]
+        for start in (q, np.clip(q_ref, self.lower, self.upper)):  # stalled at a singular root
+            p, _ = self._polisher.finish(T, start)
+            if self._passes(T, p[None])[0]:
+                return p
+        raise SolverError(
+            "NearIK: the numeric IK's answer does not polish to 1e-12 on the arm, nor does undamped "
+            "Gauss–Newton from it or from q_ref; please report this pose",
+            solver="NearIK",
+        )
 
     # -- the interface of the closed forms -----------------------------------------------------
     def solve(self, T, t) -> np.ndarray:
@@ -579,9 +603,55 @@ class NearIK:
         local = self._from_ref(T, ref, w)
         if local is not None:
             found.append(local)
+        for x in self._aligned_seeds(T, ref):  # the stretched corner, where the polish stalls
+            p, err = self._polish(T, x)
+            if err > _POLISHED_TOL:
+                p, err = self._polisher.finish(T, x)
+            if err <= _POLISHED_TOL:
+                p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
+                p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
+                if self._passes(T, p[None])[0]:
+                    found.append(p)
         if found:
             return min(found, key=lambda x: _dist(x, ref, w))
         return self._numeric(T, ref, w)
+
+    def _aligned_seeds(self, T: np.ndarray, ref: np.ndarray) -> list[np.ndarray]:
+        """Return ref projected onto the aligned corner of T's solutions (SRS arms aligned at q = 0).
+
+        When the odd joints' axes lie on one line u at q = 0 (the stretched elbow, both triples
+        aligned: the iiwa), the configurations with θ2 = θ4 = θ6 = 0 turn the hand M0 = T(0)
+        about u only, by Σ_j s_j θ_j (j odd, s_j = ±1 the axis' sense along u). For T within
+        :data:`_ALIGNED` of such a turn by c, the seeds are the odd joints φ_j = s_j θ_j
+        nearest ref's with Σ φ_j = c + 2πk (each k within the limits' range of the sum; φ_j =
+        clip(s_j r_j + Δ), Δ by bisection), the even joints 0. The real arm's solutions lie
+        ~its deviation from these, and its polish stalls there (a singular root:
+        :meth:`Polisher.finish`). Empty for other poses and arms.
+        """
+        if self._axis is None:
+            return []
+        u, sense, M0 = self._axis
+        R = T[:3, :3] @ M0[:3, :3].T
+        skew = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+        c = math.atan2(float(u @ skew), 0.5 * (float(np.trace(R)) - 1.0))
+        odd = np.arange(0, 7, 2)
+        lo = np.minimum(sense * self.lower[odd], sense * self.upper[odd])
+        hi = np.maximum(sense * self.lower[odd], sense * self.upper[odd])
+        r = np.clip(sense * ref[odd], lo, hi)
+        out = []
+        for k in (-1, 0, 1):
+            goal = c + 2.0 * math.pi * k
+            if not lo.sum() <= goal <= hi.sum():
+                continue
+            a, b = float((lo - r).min()), float((hi - r).max())  # Δ brackets the sum's root
+            for _ in range(60):
+                mid = 0.5 * (a + b)
+                a, b = (mid, b) if np.clip(r + mid, lo, hi).sum() < goal else (a, mid)
+            x = np.zeros(7)
+            x[odd] = sense * np.clip(r + 0.5 * (a + b), lo, hi)
+            if self._polisher.pose_error(T, x[None])[0] <= _ALIGNED:
+                out.append(x)
+        return out
 
     def _widened(self):
         """Return the ideal arm's closed form with its ranges widened, or None (built at first use).
@@ -624,7 +694,10 @@ class NearIK:
 
     def _from_ref(self, T: np.ndarray, ref: np.ndarray, w) -> np.ndarray | None:
         """Return the local solve from ref (Newton within the limits, then the descent), or None."""
-        r, err = self._polisher.polish(T, np.clip(ref, self.lower, self.upper), patience=_REF_PATIENCE)
+        start = np.clip(ref, self.lower, self.upper)
+        r, err = self._polisher.polish(T, start, patience=_REF_PATIENCE)
+        if _POLISHED_TOL < err <= 1e-8:  # stalled at a singular root: undamped Gauss–Newton from ref
+            r, err = self._polisher.finish(T, start)
         if err > _POLISHED_TOL:
             return None
         r = self._polisher.descend(T, r, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
@@ -652,6 +725,8 @@ class NearIK:
             p, err = self._polisher.polish(T, seed)
         if _POLISHED_TOL < err <= 1e-8:  # converging, slowly (near a singular configuration)
             p, err = self._polisher.polish(T, p, patience=_REF_PATIENCE)
+        if _POLISHED_TOL < err <= 1e-8:  # stalled by the damping at a singular root
+            p, err = self._polisher.finish(T, p)
         return p, err
 
     def _doubtful(self, T: np.ndarray, q: np.ndarray) -> bool:

@@ -14,6 +14,13 @@ is a seed, refined here on the arm's own kinematics. Notation as in
   until ‖e‖ ≤ 1e-13. ``hold`` keeps one joint (a redundancy parameter that is a joint
   angle) at its value: the remaining 6 × 6 system is square, and Newton converges
   quadratically from a seed in its basin.
+* :meth:`Polisher.finish` — the same box steps with λ = 1e-30 (Gauss–Newton), kept while
+  ‖e‖ decreases. At a singular root (the stretched elbow with both wrist and shoulder
+  triples aligned: the pose on the border of the reach, σ_min(J) → 0 there), the error
+  along the singular direction is ~ c δ² and its singular value ~ 2 c δ, so σ_min² falls
+  below the polish's λ̄ = 1e-12 with ‖e‖ still ~1e-12: the damped step shrinks by
+  σ²/(σ² + λ̄) and the polish stalls above 1e-13. The undamped step halves δ each
+  iteration there (linear convergence, ‖e‖ quartered) down to rounding.
 * :meth:`Polisher.descend` — from a solution, the descent along the solutions to the
   locally nearest one to q_ref in the weighted norm Σ w_j (q_j − r_j)²: each step the
   linearized problem δ = argmin ½ (d + δ)ᵀ W (d + δ) s.t. J_F δ_F = e over the joints F
@@ -46,6 +53,8 @@ _RESTORE_STEPS = 8  # Gauss–Newton steps of one restoration
 _RADIUS = 0.5  # first trust radius of the descent [rad]
 _STEP_TINY = 1e-13  # a descent step this small is the KKT point
 _DAMPING = 1e-12  # λ̄ of the restoration and of the descent's least squares
+_UNDAMPED = 1e-30  # λ of finish's steps (keeps the box sub-problems strictly convex)
+_FINISH_STEPS = 40  # most steps of finish
 _WEIGHT_FLOOR = 1e-9  # relative: weights below this times the largest are raised to it
 
 
@@ -106,16 +115,56 @@ class Polisher:
         )
         return q, float(err)
 
+    def finish(self, T: np.ndarray, q: np.ndarray, *, hold: int | None = None) -> tuple[np.ndarray, float]:
+        """Gauss–Newton from q (n,) toward T (4, 4) within the limits: (q, ‖e(q)‖ [m, rad]).
+
+        The box step δ = argmin ½‖J δ − e‖² + ½ λ‖δ‖² (λ = 1e-30, each joint's step at most
+        0.5 rad) while ‖e‖ decreases, until ‖e‖ ≤ 1e-13 or 40 steps (module docstring: for the
+        singular roots where :meth:`polish` stalls). ``hold`` as in :meth:`polish`.
+        """
+        lower, upper = self._bounds(np.asarray(q, dtype=float), hold)
+        q = np.clip(np.array(q, dtype=float), lower, upper)
+        search = self._search(T)
+        e, J = search.error_jacobian(q)
+        err = float(np.linalg.norm(e))
+        for _ in range(_FINISH_STEPS):
+            if err <= POLISH_TOL:
+                break
+            lb = np.maximum(lower - q, -numeric_lm.MAX_STEP)
+            ub = np.minimum(upper - q, numeric_lm.MAX_STEP)
+            dq = numeric_lm.box_lm_step(J, e, _UNDAMPED, lb, ub)
+            q_new = np.clip(q + dq, lower, upper)
+            e_new, J_new = search.error_jacobian(q_new)
+            err_new = float(np.linalg.norm(e_new))
+            if not err_new < err:
+                break
+            q, e, J, err = q_new, e_new, J_new, err_new
+        return q, err
+
     def descend(
-        self, T: np.ndarray, q: np.ndarray, q_ref: np.ndarray, *, weights=None, tol: float
+        self,
+        T: np.ndarray,
+        q: np.ndarray,
+        q_ref: np.ndarray,
+        *,
+        weights=None,
+        tol: float,
+        singular: bool = False,
     ) -> np.ndarray:
         """Descend from the solution q toward q_ref along the solutions of T (module docstring).
 
         Returns a solution (‖e‖ ≤ ``tol`` [m, rad]) at least as near q_ref in the weighted
         norm as q is after restoration; q itself (clipped) when its restoration misses ``tol``.
+        ``singular``: restore with :meth:`finish`'s λ = 1e-30 (at a singular root the damped
+        restoration stalls above ``tol`` and rejects every step; NumPy path).
         """
         q = np.clip(np.array(q, dtype=float), self.lower, self.upper)
         w = None if weights is None else np.asarray(weights, dtype=float)
+        if singular:
+            w = np.ones(q.shape[0]) if w is None else w
+            return _weighted_descent(
+                self._search(T), q, np.asarray(q_ref, dtype=float), w, self.lower, self.upper, tol, _UNDAMPED
+            )
         if (w is None or np.all(w == w[0]) and w[0] > 0) and self.lib is not None:
             self._T[...] = T
             self._ref[...] = q_ref
@@ -158,14 +207,14 @@ class Polisher:
         return out
 
 
-def _restore(search, q, lower, upper) -> tuple[np.ndarray, float]:
-    """Gauss–Newton box steps from q back onto e = 0 while ‖e‖ decreases: (q, ‖e‖)."""
+def _restore(search, q, lower, upper, damping: float = _DAMPING) -> tuple[np.ndarray, float]:
+    """Gauss–Newton box steps (λ = ``damping``) from q back onto e = 0 while ‖e‖ decreases: (q, ‖e‖)."""
     e, J = search.error_jacobian(q)
     err = float(np.linalg.norm(e))
     for _ in range(_RESTORE_STEPS):
         if err <= 0.1 * POLISH_TOL:
             break
-        dq = numeric_lm.box_lm_step(J, e, _DAMPING, lower - q, upper - q)
+        dq = numeric_lm.box_lm_step(J, e, damping, lower - q, upper - q)
         q_new = np.clip(q + dq, lower, upper)
         e_new, J_new = search.error_jacobian(q_new)
         err_new = float(np.linalg.norm(e_new))
@@ -200,14 +249,17 @@ def _weighted_step(J, e, d, w, lb, ub) -> np.ndarray:
     return dq
 
 
-def _weighted_descent(search, q, q_ref, w, lower, upper, tol) -> np.ndarray:
-    """:meth:`Polisher.descend` in the weighted norm (NumPy; weights floored at 1e-9 × max)."""
+def _weighted_descent(search, q, q_ref, w, lower, upper, tol, damping: float = _DAMPING) -> np.ndarray:
+    """:meth:`Polisher.descend` in the weighted norm (NumPy; weights floored at 1e-9 × max).
+
+    ``damping`` is the restoration's λ (:meth:`Polisher.descend`'s ``singular``).
+    """
     w = np.maximum(w, _WEIGHT_FLOOR * max(float(w.max()), 1e-300))
 
     def dist(x):
         return float(w @ (x - q_ref) ** 2)
 
-    q_r, err_r = _restore(search, q, lower, upper)
+    q_r, err_r = _restore(search, q, lower, upper, damping)
     if err_r <= tol:
         q = q_r
     radius, best = _RADIUS, dist(q)
@@ -217,7 +269,7 @@ def _weighted_descent(search, q, q_ref, w, lower, upper, tol) -> np.ndarray:
         step = float(np.max(np.abs(dq)))
         if step < _STEP_TINY:
             break
-        q_new, err_new = _restore(search, q + np.clip(dq, -radius, radius), lower, upper)
+        q_new, err_new = _restore(search, q + np.clip(dq, -radius, radius), lower, upper, damping)
         d_new = dist(q_new)
         if err_new <= tol and d_new < best:
             q, best = q_new, d_new
