@@ -236,8 +236,8 @@ def near_check(arm, ik, case) -> None:
     u, edge, gap, noise = case
     q = configuration(arm, u, edge, gap)
     # θ2, θ6 kept ≥ 0.2 rad from 0 (aligned axes) and θ4 ≥ 0.3 (beyond the stretched elbow's
-    # band of planner/ik/near.py, 0.2 rad on this file), where NearIK at limits is open
-    # (NEAR_OPEN, test_near_aligned_corner)
+    # band of planner/ik/near.py, 0.2 rad on this file): there NearIK at limits has its own
+    # tests (NEAR_FIXED, test_near_aligned_corner)
     for j, least in ((1, 0.2), (3, 0.3), (5, 0.2)):
         if abs(q[j]) < least:
             q[j] = math.copysign(least, q[j] if q[j] != 0.0 else 1.0)
@@ -248,17 +248,9 @@ def near_check(arm, ik, case) -> None:
 
 # NearIK is not proved global (planner/ik/near.py): θ4 is never drawn at its limit. There the
 # ideal arm's θ4 (fixed by the pose) can lie beyond the limit by ~1e-3 while the real arm's
-# feasible set shrinks to a small region around q, which the seeds may not reach (NEAR_OPEN;
-# docs/closed_forms.md, "Next to the joint limits")
+# feasible set shrinks to a small region around q, which the seeds may not reach (NEAR_FIXED
+# has two such poses, now solved; docs/closed_forms.md, "Next to the joint limits")
 NEAR_FAMILY = at_limits(free=(3,))
-NEAR_OPEN = {
-    # θ1 on its upper, θ2 on its lower limit, θ4 = 0.2 at the stretched elbow's band: 4.17 rad
-    # farther than q (0.01)
-    "band_and_two_limits": (
-        [2.9668, -2.0942, 0.0, 0.2, -2.2251000000000003, -1.8324249999999997, 0.0],
-        [2.9668, -2.0942, 0.0, 0.2, -2.2251000000000003, -1.8224249999999997, 0.0],
-    ),
-}  # fmt: skip
 NEAR_FIXED = {
     # θ1, θ4, θ5 on their lower limits, θ7 on its upper one, θ6 −0.03 (axes 5 and 7 nearly
     # aligned): was 5.50 rad farther than q (the local solve's polish stalled at ~1e-12)
@@ -267,6 +259,12 @@ NEAR_FIXED = {
          -0.029469419123714147, 3.054099],
         [-2.9629695750418388, -1.8876190987380204, -2.186762991193279, -2.038045642174368,
          -2.9202309784830787, 0.2114788447727335, 3.0541],
+    ),
+    # θ1 on its upper, θ2 on its lower limit, θ4 = 0.2 at the stretched elbow's band: was 4.17 rad
+    # farther than q (0.01); the solution is a corner of the box, reached with those two held
+    "band_and_two_limits": (
+        [2.9668, -2.0942, 0.0, 0.2, -2.2251000000000003, -1.8324249999999997, 0.0],
+        [2.9668, -2.0942, 0.0, 0.2, -2.2251000000000003, -1.8224249999999997, 0.0],
     ),
 }  # fmt: skip
 
@@ -285,14 +283,6 @@ def test_near_at_several_limits(near_case, case):
 @given(case=NEAR_FAMILY)
 def test_near_at_several_limits_many(near_case, case):
     near_check(*near_case, case)
-
-
-@pytest.mark.xfail(strict=True, reason="open: see NEAR_OPEN")
-@pytest.mark.parametrize("name", sorted(NEAR_OPEN))
-def test_near_open_cases(near_case, name):
-    arm, ik = near_case
-    q, q_ref = (np.array(x) for x in NEAR_OPEN[name])
-    assert np.linalg.norm(ik.nearest(arm.fk(q), q_ref) - q_ref) <= np.linalg.norm(q - q_ref) + 1e-9
 
 
 @pytest.mark.parametrize("name", sorted(NEAR_FIXED))

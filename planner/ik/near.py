@@ -75,6 +75,7 @@ _STARTS = 8  # ... and of those the nearest this many descended
 _BENDS = 6  # elbow angles across the stretched elbow's band that seed it there
 _WIDEN_GAIN = 32.0  # the widened ideal arm's ranges: this times the deviation more at each end ...
 _WIDEN_CAP = 0.05  # rad ... up to this
+_STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
 
 
@@ -693,11 +694,18 @@ class NearIK:
         return np.linspace(self.lower[self._hold], self.upper[self._hold], _GRID)
 
     def _from_ref(self, T: np.ndarray, ref: np.ndarray, w) -> np.ndarray | None:
-        """Return the local solve from ref (Newton within the limits, then the descent), or None."""
+        """Return the local solve from ref (Newton within the limits, then the descent), or None.
+
+        Where Newton stalls: undamped Gauss–Newton (:meth:`Polisher.finish`) from ref, then with
+        ref's joints that are on a limit held there (a solution at a corner of the box).
+        """
         start = np.clip(ref, self.lower, self.upper)
         r, err = self._polisher.polish(T, start, patience=_REF_PATIENCE)
-        if _POLISHED_TOL < err <= 1e-8:  # stalled at a singular root: undamped Gauss–Newton from ref
+        if _POLISHED_TOL < err <= _STALLED:  # stalled at a singular root: undamped Gauss–Newton from ref
             r, err = self._polisher.finish(T, start)
+        on_limit = (start == self.lower) | (start == self.upper)
+        if err > _POLISHED_TOL and on_limit.any():  # a corner of the box: ref's joints on limits held
+            r, err = self._polisher.finish(T, start, held=on_limit)
         if err > _POLISHED_TOL:
             return None
         r = self._polisher.descend(T, r, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))

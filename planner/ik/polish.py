@@ -115,15 +115,21 @@ class Polisher:
         )
         return q, float(err)
 
-    def finish(self, T: np.ndarray, q: np.ndarray, *, hold: int | None = None) -> tuple[np.ndarray, float]:
+    def finish(
+        self, T: np.ndarray, q: np.ndarray, *, held: np.ndarray | None = None
+    ) -> tuple[np.ndarray, float]:
         """Gauss–Newton from q (n,) toward T (4, 4) within the limits: (q, ‖e(q)‖ [m, rad]).
 
         The box step δ = argmin ½‖J δ − e‖² + ½ λ‖δ‖² (λ = 1e-30, each joint's step at most
         0.5 rad) while ‖e‖ decreases, until ‖e‖ ≤ 1e-13 or 40 steps (module docstring: for the
-        singular roots where :meth:`polish` stalls). ``hold`` as in :meth:`polish`.
+        singular roots where :meth:`polish` stalls). ``held`` (n,) bool: joints kept at q's
+        value (clipped into the limits; e.g. those on a limit, where the solution is a corner of
+        the box and the free joints' system is overdetermined but consistent).
         """
-        lower, upper = self._bounds(np.asarray(q, dtype=float), hold)
-        q = np.clip(np.array(q, dtype=float), lower, upper)
+        q = np.clip(np.array(q, dtype=float), self.lower, self.upper)
+        lower, upper = self.lower.copy(), self.upper.copy()
+        if held is not None:
+            lower[held] = upper[held] = q[held]
         search = self._search(T)
         e, J = search.error_jacobian(q)
         err = float(np.linalg.norm(e))
