@@ -401,6 +401,11 @@ def test_polisher_finish_reaches_the_pose(near_case, u, offset):
     s, err = ik._polisher.finish(T, q + np.array(offset))
     assert err <= 1e-13
     assert_solves(arm, T, s)
+    held = np.zeros(7, dtype=bool)
+    held[0] = True  # θ1 kept at q's: the other six, a square system, converge back onto q's branch
+    s, err = ik._polisher.finish(T, q + np.where(held, 0.0, offset), held=held)
+    assert s[0] == q[0] and err <= 1e-13
+    assert_solves(arm, T, s)
 
 
 def test_polisher_finish_at_the_singular_root(near_case):
