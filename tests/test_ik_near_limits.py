@@ -358,8 +358,11 @@ def aligned_corner(draw):
     return u, edge, bend, noise
 
 
-def aligned_check(arm, ik, case, slack: float) -> None:
-    """nearest(fk(q), q_ref) solves the pose and is within (1 + slack) of q's distance from q_ref."""
+def aligned_check(arm, ik, case) -> None:
+    """nearest(fk(q), q_ref) solves the pose and is no farther from q_ref than q (to 1e-8 rad).
+
+    1e-8: the descent's stop short of the constrained minimum with joints on limits (near_check).
+    """
     u, edge, bend, noise = case
     q = configuration(arm, u, edge, np.zeros(7))
     q[[1, 3, 5]] = bend
@@ -367,25 +370,22 @@ def aligned_check(arm, ik, case, slack: float) -> None:
     q_ref = np.clip(q + noise, arm.lower, arm.upper)
     s = ik.nearest(T, q_ref)
     assert_solves(arm, T, s)
-    d = float(np.linalg.norm(q - q_ref))
-    assert np.linalg.norm(s - q_ref) <= (1.0 + slack) * d + 1e-9, (q.tolist(), q_ref.tolist())
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-8, (q.tolist(), q_ref.tolist())
 
 
 # The aligned corner (issue 18, family 3): every pose is solved (it raised SolverError or
-# answered radians away); the answer is within 2 % of q's distance from q_ref (the descent
-# stops up to ~1 % short of the constrained minimum there: test_near_aligned_corner_exact)
+# answered radians away) and no farther from q_ref than q
 @settings(FAST, max_examples=4)
 @given(case=aligned_corner())
 def test_near_aligned_corner(near_case, case):
-    aligned_check(*near_case, case, 0.02)
+    aligned_check(*near_case, case)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="open: the descent at the aligned corner stops up to ~1 % short")
 @SLOW
 @given(case=aligned_corner())
-def test_near_aligned_corner_exact(near_case, case):
-    aligned_check(*near_case, case, 0.0)
+def test_near_aligned_corner_many(near_case, case):
+    aligned_check(*near_case, case)
 
 
 @settings(FAST, max_examples=5)

@@ -605,14 +605,15 @@ class NearIK:
         if local is not None:
             found.append(local)
         for x in self._aligned_seeds(T, ref):  # the stretched corner, where the polish stalls
-            p, err = self._polish(T, x)
-            if err > _POLISHED_TOL:
-                p, err = self._polisher.finish(T, x)
-            if err <= _POLISHED_TOL:
-                p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
-                p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
-                if self._passes(T, p[None])[0]:
-                    found.append(p)
+            on_limit = (x == self.lower) | (x == self.upper)
+            starts = [self._polish(T, x), self._polisher.finish(T, x)]
+            starts += [self._polisher.finish(T, x, held=on_limit)] if on_limit.any() else []
+            for p, err in starts:
+                if err <= _POLISHED_TOL:
+                    p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
+                    p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
+                    if self._passes(T, p[None])[0]:
+                        found.append(p)
         if found:
             return min(found, key=lambda x: _dist(x, ref, w))
         return self._numeric(T, ref, w)
