@@ -319,11 +319,12 @@ def nearest_ideal(arm) -> tuple[NearStructure | None, str]:
     return NearStructure(kind, ideal, dev), ""
 
 
-def _aligned_axis(arm) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Return (u (3,), s (4,), M0 (4, 4)) when the odd joints' axes lie on one line u at q = 0, else None.
+def _aligned_axis(arm) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """Return (u (3,), s (4,), M0 (4, 4), p (3,)) when the odd joints' axes lie on one line at q = 0.
 
-    s_j = ω_j · u = ±1 (j = 1, 3, 5, 7), M0 the home pose; "on one line" within :data:`NEAR_TOL`
-    (angles [rad] and the points' distances from the first axis [m]).
+    The line (p, u) is axis 1's; s_j = ω_j · u = ±1 (j = 1, 3, 5, 7), M0 the home pose; "on one
+    line" within :data:`NEAR_TOL` (angles [rad] and the points' distances from axis 1 [m]).
+    None otherwise.
     """
     om, p, M, _ = joint_lines(arm)
     u = om[0]
@@ -332,7 +333,7 @@ def _aligned_axis(arm) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         off = p[j] - p[0]
         if np.linalg.norm(np.cross(om[j], u)) > NEAR_TOL or np.linalg.norm(off - (off @ u) * u) > NEAR_TOL:
             return None
-    return u, sense, M
+    return u, sense, M, p[0]
 
 
 # -- the solver ------------------------------------------------------------------------------
@@ -632,10 +633,15 @@ class NearIK:
         """
         if self._axis is None:
             return []
-        u, sense, M0 = self._axis
+        u, sense, M0, p0 = self._axis
         R = T[:3, :3] @ M0[:3, :3].T
         skew = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
         c = math.atan2(float(u @ skew), 0.5 * (float(np.trace(R)) - 1.0))
+        K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+        turn = np.eye(3) + math.sin(c) * K + (1.0 - math.cos(c)) * (K @ K)  # Rodrigues: about u by c
+        hand = turn @ (M0[:3, 3] - p0) + p0
+        if max(float(np.abs(turn - R).max()), float(np.linalg.norm(hand - T[:3, 3]))) > _ALIGNED:
+            return []  # T is no turn of M0 about the line: not at the corner
         odd = np.arange(0, 7, 2)
         lo = np.minimum(sense * self.lower[odd], sense * self.upper[odd])
         hi = np.maximum(sense * self.lower[odd], sense * self.upper[odd])
