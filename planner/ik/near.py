@@ -531,10 +531,10 @@ class NearIK:
         near its reach, an SRS pose is moved just within it), or lies near a singular
         configuration or within the stretched elbow's band (:meth:`_doubtful`), more seeds
         compete: the ideal arm's solutions on a grid of its redundancy parameter and at its
-        intervals' ends and middles (the nearest polished, the nearest of those descended) and
-        the local solve from q_ref; the
-        nearest that passes is returned. With none, the numeric IK decides
-        (:class:`Unreachable` only with its proof, else NotConverged). The answer is the
+        intervals' ends and middles (the nearest polished, the nearest of those descended), the
+        local solve from q_ref, and at the aligned corner q_ref projected onto it
+        (:meth:`_aligned_seeds`); the nearest that passes is returned. With none, the numeric
+        IK decides (:class:`Unreachable` only with its proof, else NotConverged). The answer is the
         real arm's locally nearest solution from the best seed, not proved its global nearest
         (benchmarks/ik_near.md counts how often the numeric IK's local answer was nearer).
         """
