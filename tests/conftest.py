@@ -9,6 +9,7 @@ import os
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
 
 import planner as pl
 
@@ -24,6 +25,20 @@ position = [0.14, 0.03, -0.03]
 
 #: The Franka Panda's "ready" posture, used as the start of reaches on it.
 PANDA_READY = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+
+
+def derandomized(examples: int) -> settings:
+    """Return the Hypothesis settings of the property tests over the IK families.
+
+    ``examples`` cases, the same ones on every run (derandomized), no deadline, function-scoped
+    fixtures allowed (they hold arms that do not change between examples).
+    """
+    return settings(
+        max_examples=examples,
+        deadline=None,
+        derandomize=True,
+        suppress_health_check=[HealthCheck.function_scoped_fixture],
+    )
 
 
 def _data_file(package: str, relative: str) -> str:

@@ -18,8 +18,8 @@ import math
 
 import numpy as np
 import pytest
-from conftest import rtb_urdf
-from hypothesis import HealthCheck, given, settings
+from conftest import derandomized, rtb_urdf
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import planner as pl
@@ -28,18 +28,8 @@ from planner.ik.srs import SrsIK
 
 IIWA = "xacro/kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf"
 GAPS = (0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-3)  # rad from the limit
-FAST = settings(
-    max_examples=10,
-    deadline=None,
-    derandomize=True,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
-SLOW = settings(
-    max_examples=300,
-    deadline=None,
-    derandomize=True,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
+FAST = derandomized(10)
+SLOW = derandomized(300)
 
 
 @st.composite

@@ -17,8 +17,8 @@ import math
 
 import numpy as np
 import pytest
-from conftest import robot_urdf, rtb_urdf
-from hypothesis import HealthCheck, given, settings
+from conftest import derandomized, robot_urdf, rtb_urdf
+from hypothesis import given
 from hypothesis import strategies as st
 
 import planner as pl
@@ -26,18 +26,8 @@ from planner.ik import PandaIK, analytic
 from planner.ik.srs import SrsIK
 
 IIWA = "xacro/kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf"
-FAST = settings(
-    max_examples=12,
-    deadline=None,
-    derandomize=True,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
-SLOW = settings(
-    max_examples=300,
-    deadline=None,
-    derandomize=True,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
+FAST = derandomized(12)
+SLOW = derandomized(300)
 
 
 @st.composite

@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import robot_urdf
-from hypothesis import HealthCheck, given, settings
+from conftest import derandomized, robot_urdf
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import planner as pl
@@ -40,18 +40,8 @@ from planner.ik import PandaIK
 
 NEAR = (1, 3, 5)  # q2, q4, q6 (one at least next to a limit)
 OTHERS = (0, 2, 4, 6)  # q1, q3, q5, q7 (each may be)
-FAST = settings(
-    max_examples=15,
-    deadline=None,
-    derandomize=True,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
-SLOW = settings(
-    max_examples=400,
-    deadline=None,
-    derandomize=True,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
+FAST = derandomized(15)
+SLOW = derandomized(400)
 
 
 def _pybullet(text: str) -> str:
