@@ -130,22 +130,16 @@ class Polisher:
         lower, upper = self.lower.copy(), self.upper.copy()
         if held is not None:
             lower[held] = upper[held] = q[held]
-        search = self._search(T)
-        e, J = search.error_jacobian(q)
-        err = float(np.linalg.norm(e))
-        for _ in range(_FINISH_STEPS):
-            if err <= POLISH_TOL:
-                break
-            lb = np.maximum(lower - q, -numeric_lm.MAX_STEP)
-            ub = np.minimum(upper - q, numeric_lm.MAX_STEP)
-            dq = numeric_lm.box_lm_step(J, e, _UNDAMPED, lb, ub)
-            q_new = np.clip(q + dq, lower, upper)
-            e_new, J_new = search.error_jacobian(q_new)
-            err_new = float(np.linalg.norm(e_new))
-            if not err_new < err:
-                break
-            q, e, J, err = q_new, e_new, J_new, err_new
-        return q, err
+        return _restore(
+            self._search(T),
+            q,
+            lower,
+            upper,
+            _UNDAMPED,
+            steps=_FINISH_STEPS,
+            tol=POLISH_TOL,
+            max_step=numeric_lm.MAX_STEP,
+        )
 
     def descend(
         self,
@@ -213,14 +207,30 @@ class Polisher:
         return out
 
 
-def _restore(search, q, lower, upper, damping: float = _DAMPING) -> tuple[np.ndarray, float]:
-    """Gauss–Newton box steps (λ = ``damping``) from q back onto e = 0 while ‖e‖ decreases: (q, ‖e‖)."""
+def _restore(
+    search,
+    q,
+    lower,
+    upper,
+    damping: float = _DAMPING,
+    *,
+    steps: int = _RESTORE_STEPS,
+    tol: float = 0.1 * POLISH_TOL,
+    max_step: float = math.inf,
+) -> tuple[np.ndarray, float]:
+    """Gauss–Newton box steps from q onto e = 0 while ‖e‖ decreases: (q, ‖e‖ [m, rad]).
+
+    δ = argmin ½‖J δ − e‖² + ½ λ‖δ‖² (λ = ``damping``) within the limits and |δ_j| ≤
+    ``max_step`` [rad], at most ``steps`` steps, until ‖e‖ ≤ ``tol``.
+    """
     e, J = search.error_jacobian(q)
     err = float(np.linalg.norm(e))
-    for _ in range(_RESTORE_STEPS):
-        if err <= 0.1 * POLISH_TOL:
+    for _ in range(steps):
+        if err <= tol:
             break
-        dq = numeric_lm.box_lm_step(J, e, damping, lower - q, upper - q)
+        lb = np.maximum(lower - q, -max_step)
+        ub = np.minimum(upper - q, max_step)
+        dq = numeric_lm.box_lm_step(J, e, damping, lb, ub)
         q_new = np.clip(q + dq, lower, upper)
         e_new, J_new = search.error_jacobian(q_new)
         err_new = float(np.linalg.norm(e_new))
