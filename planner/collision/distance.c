@@ -612,54 +612,7 @@ static void all_pairs(const Model *m, Work *w, double *d, double *J)
         block(m, w, e, d, J);
 }
 
-/* One proxy pair i (the subsets of cd_distances): its signed distance, and (when J) its
-   Jacobian row at J[j·stride], as the blocks compute them. */
-static double pair_distance(const Model *m, const Work *w, int i, double *J, long stride)
-{
-    int a = m->pair_a[i], b = m->pair_b[i], S = m->n_spheres;
-    double ca[3] = {w->c[a], w->c[S + a], w->c[2 * S + a]}, g[3], d;
-    int lo = 0, hi = m->sphere_joint[a], src = a;
-    double sign = 1.0;
-    if (m->pair_self[i]) {
-        double v[3] = {ca[0] - w->c[b], ca[1] - w->c[S + b], ca[2] - w->c[2 * S + b]};
-        double r = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]), inv = 1.0 / (r > 0.0 ? r : 1.0);
-        g[0] = v[0] * inv;
-        g[1] = v[1] * inv;
-        g[2] = r > 0.0 ? v[2] * inv : 1.0;
-        d = r - m->sphere_radius[a] - m->sphere_radius[b];
-        int jb = m->sphere_joint[b];
-        if (jb > hi) {
-            lo = hi;
-            hi = jb;
-            src = b;
-            sign = -1.0;
-        } else {
-            lo = jb;
-        }
-    } else {
-        const double *T = solid_frame(m, w, b);
-        double rel[3] = {ca[0] - T[9], ca[1] - T[10], ca[2] - T[11]}, x[3], gl[3];
-        mat_t_vec(T, rel, x);
-        d = point_distance(m, b, x, gl) - m->sphere_radius[a];
-        mat_vec(T, gl, g);
-    }
-    if (J) { /* the columns of J_c(src) as kinematics computes them (the same rounding), here:
-                the subsets and the per-pair rows need no J_c of every sphere */
-        double c[3] = {w->c[src], w->c[S + src], w->c[2 * S + src]};
-        for (int j = lo; j < hi; j++) {
-            const double *wj = w->w + 3 * j, *oj = w->o + 3 * j;
-            double col[3] = {wj[0], wj[1], wj[2]};
-            if (m->revolute[j]) {
-                double r[3] = {c[0] - oj[0], c[1] - oj[1], c[2] - oj[2]};
-                col[0] = wj[1] * r[2] - wj[2] * r[1];
-                col[1] = wj[2] * r[0] - wj[0] * r[2];
-                col[2] = wj[0] * r[1] - wj[1] * r[0];
-            }
-            J[j * stride] = sign * (g[0] * col[0] + g[1] * col[1] + g[2] * col[2]);
-        }
-    }
-    return d;
-}
+static double pair_distance(const Model *m, Work *w, int i, double *J, long stride);
 
 /* d (count) and J (count × n, column-major: J[j·count + k], zeroed by the caller; NULL: not
    wanted) of the proxy pairs idx (NULL: all P in order, count ignored). Returns 0, or −1 when q
@@ -674,6 +627,8 @@ int cd_distances(const Model *m, const double *q, int count, const int *idx, dou
         all_pairs(m, &w, d, J);
         return 0;
     }
+    if (J)
+        memset(w.jstamp, 0, (size_t)m->n_spheres * sizeof(double));
     for (int k = 0; k < count; k++)
         d[k] = pair_distance(m, &w, idx[k], J ? J + k : NULL, count);
     return 0;
@@ -720,7 +675,7 @@ static inline double solid_point(const Model *m, int k, const double *T, double 
 }
 
 /* World row: sphere s against solid k, d = φ_k(c_s) − r_s and the normal g in the base frame,
-   as pair_distance computes them (the same rounding). */
+   as the blocks compute them (the same rounding). */
 static inline double world_row(const Model *m, const Work *w, int s, int k, double *g)
 {
     int S = m->n_spheres;
@@ -927,6 +882,18 @@ static void jacobian_row(const Model *m, Work *w, int i, const double *g, double
     }
     for (int j = lo; j < hi; j++)
         J[j * stride] = sign * (g[0] * col[3 * j] + g[1] * col[3 * j + 1] + g[2] * col[3 * j + 2]);
+}
+
+/* One proxy pair i (the subsets of cd_distances): its signed distance, and (when J) its
+   Jacobian row at J[j·stride], as the blocks compute them (the same rounding). */
+static double pair_distance(const Model *m, Work *w, int i, double *J, long stride)
+{
+    double g[3];
+    int a = m->pair_a[i], b = m->pair_b[i];
+    double d = m->pair_self[i] ? self_row(m, w, a, b, g) : world_row(m, w, a, b, g);
+    if (J)
+        jacobian_row(m, w, i, g, J, stride);
+    return d;
 }
 
 #define WARM_STEP 0.2 /* [rad] (or m) a q this near the last call's starts from its minimizers */
