@@ -5,6 +5,7 @@ A module may override the ARMAR fixtures. The URDFs come from the ``example-robo
 """
 
 import importlib.metadata
+import math
 import os
 
 import numpy as np
@@ -39,6 +40,16 @@ def derandomized(examples: int) -> settings:
         derandomize=True,
         suppress_health_check=[HealthCheck.function_scoped_fixture],
     )
+
+
+def dense_min(ik, T, q_ref, lo: float, hi: float, n: int) -> float:
+    """Return min ‖x − q_ref‖ over the verified solutions x of T at n parameter values.
+
+    The values are evenly spaced in [lo, hi] (the redundancy parameter of ``ik.solve_batch``);
+    inf when none of them has a solution.
+    """
+    q, ok = ik.solve_batch(np.repeat(np.asarray(T)[None], n, axis=0), np.linspace(lo, hi, n))
+    return float(np.linalg.norm(q[ok] - q_ref, axis=1).min()) if ok.any() else math.inf
 
 
 def _data_file(package: str, relative: str) -> str:

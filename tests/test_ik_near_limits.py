@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import derandomized, rtb_urdf
+from conftest import dense_min, derandomized, rtb_urdf
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -59,12 +59,6 @@ def configuration(arm, u, edge, gap) -> np.ndarray:
     return np.where(edge > 0, hi - gap, q)
 
 
-def scan_min(ik, T, q_ref, lo: float, hi: float, n: int) -> float:
-    """Return min |x − q_ref| over the verified solutions x at n evenly spaced parameter values."""
-    q, ok = ik.solve_batch(np.repeat(T[None], n, axis=0), np.linspace(lo, hi, n))
-    return float(np.linalg.norm(q[ok] - q_ref, axis=1).min()) if ok.any() else math.inf
-
-
 def in_intervals(t: float, ivs, slack: float = 1e-12) -> bool:
     """Say whether t lies in one of the intervals [(lo, hi), ...] (to ``slack`` rad: their ends' accuracy)."""
     return any(lo - slack <= t <= hi + slack for lo, hi in ivs)
@@ -81,7 +75,7 @@ def check_nearest(arm, ik, T, q, noise, lo: float, hi: float, n: int, tol: float
     assert np.all(s >= arm.lower) and np.all(s <= arm.upper)
     d = float(np.linalg.norm(s - q_ref))
     assert d <= float(np.linalg.norm(q - q_ref)) + tol, (q.tolist(), q_ref.tolist())
-    assert d <= scan_min(ik, T, q_ref, lo, hi, n) + tol, (q.tolist(), q_ref.tolist())
+    assert d <= dense_min(ik, T, q_ref, lo, hi, n) + tol, (q.tolist(), q_ref.tolist())
 
 
 # -- ARMAR: θ1 --------------------------------------------------------------------------------------

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import derandomized, robot_urdf, rtb_urdf
+from conftest import dense_min, derandomized, robot_urdf, rtb_urdf
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -50,15 +50,6 @@ def configuration(arm, u, edge) -> np.ndarray:
     q = lo + u * (hi - lo)
     q = np.where(edge < 0, lo + 1e-3 * u, q)
     return np.where(edge > 0, hi - 1e-3 * u, q)
-
-
-def dense_min(ik, T, q_ref, lo: float, hi: float, n: int) -> float:
-    """Return min |x − q_ref| over every verified solution x at n evenly spaced parameter values."""
-    ts = np.linspace(lo, hi, n)
-    q, ok = ik.solve_batch(np.repeat(T[None], n, axis=0), ts)
-    if not ok.any():
-        return math.inf
-    return float(np.linalg.norm(q[ok] - q_ref, axis=1).min())
 
 
 def check_global(arm, ik, case, lo: float, hi: float, n: int, *, usable=None, tol=None) -> None:

@@ -25,13 +25,12 @@ search, stopping at 1e-10 rad, stepped over, and two grid points 4e-16 rad apart
 nearest's local-minimum test a rounding (a 1.4e-4 farther answer).
 """
 
-import math
 import re
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import derandomized, robot_urdf
+from conftest import dense_min, derandomized, robot_urdf
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -93,13 +92,6 @@ def seed_configuration(ik, u, side, gap) -> np.ndarray:
     return np.where(side > 0, hi - gap, q)
 
 
-def dense_min(ik, T, q_ref, n: int = 4001) -> float:
-    """Return min |x − q_ref| over every verified solution x at n evenly spaced q7 in the limits."""
-    t = np.linspace(ik.lower[6], ik.upper[6], n)
-    Q, ok = ik.solve_batch(np.broadcast_to(T, (n, 4, 4)), t)
-    return float(np.linalg.norm(Q[ok] - q_ref, axis=1).min()) if ok.any() else math.inf
-
-
 def check_near_limits(panda, case) -> None:
     """Check intervals and nearest at the seed of ``case``; ``panda`` = (PandaIK, rounded URDF?).
 
@@ -127,7 +119,7 @@ def check_near_limits(panda, case) -> None:
     assert np.all(s >= ik.lower) and np.all(s <= ik.upper)
     d = float(np.linalg.norm(s - q_ref))
     assert d <= float(np.linalg.norm(q - q_ref)) + tol, (q.tolist(), q_ref.tolist())
-    assert d <= dense_min(ik, T, q_ref) + tol, (q.tolist(), q_ref.tolist())
+    assert d <= dense_min(ik, T, q_ref, ik.lower[6], ik.upper[6], 4001) + tol, (q.tolist(), q_ref.tolist())
 
 
 # found by the strategy (u, side, gap, noise), each failing before its fix: a 5e-11 rad window
@@ -294,7 +286,8 @@ def check_continuum(ik, q, q_ref) -> None:
     assert d <= float(np.linalg.norm(q - q_ref)) + 1e-9, (q.tolist(), q_ref.tolist(), d)
     n = pl.ik.solve_numeric(ik.arm, T, q_ref, closed_form=False, tol=1e-12)
     assert d <= float(np.linalg.norm(n - q_ref)) + 1e-9, (q.tolist(), q_ref.tolist(), d)
-    assert d <= dense_min(ik, T, q_ref) + 1e-9, (q.tolist(), q_ref.tolist(), d)
+    scan = dense_min(ik, T, q_ref, ik.lower[6], ik.upper[6], 4001)
+    assert d <= scan + 1e-9, (q.tolist(), q_ref.tolist(), d)
 
 
 @pytest.mark.parametrize("name", sorted(FOUND))
