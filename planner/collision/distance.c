@@ -93,6 +93,7 @@ typedef struct {
                         calls (the buffer is the caller's), a starting point only */
     int near;        /* this call's q is within WARM_STEP of the last: start from its minimizers */
     double *jstamp;  /* S: 1 when the sphere's point Jacobian is in Jc (jacobian_row's layout) */
+    double *run;     /* 8 × E: a body's objects side by side (world_run): a, g (3), least, next, argmin, which */
 } Work;
 
 int cd_work_size(const Model *m)
@@ -100,7 +101,7 @@ int cd_work_size(const Model *m)
     int n = m->n, S = m->n_spheres, K = m->n_solids, C = m->n_clouds;
     int U = m->n_supports;
     return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C +
-           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S;
+           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + 8 * m->n_exact;
 }
 
 static Work layout(const Model *m, double *buf)
@@ -127,6 +128,7 @@ static Work layout(const Model *m, double *buf)
     w.warm = w.lin + 4 * K;
     w.near = 0;
     w.jstamp = w.warm + m->n_exact + n + 1;
+    w.run = w.jstamp + S;
     return w;
 }
 
@@ -910,12 +912,124 @@ typedef struct {
     double *buf; /* the workspace (cd_work_size) */
 } Call;
 
+/* Row r of the call from exact pair e's minimizer: d, arg, the warm start, the Jacobian row. */
+static inline void finish(const Model *m, Work *w, const Call *c, int r, int e, int rows, const Best *best)
+{
+    c->d[r] = best->least;
+    c->arg[r] = best->arg;
+    if (best->arg >= 0)
+        w->warm[e] = best->arg + 1;
+    if (c->J && best->arg >= 0)
+        jacobian_row(m, w, best->arg, best->g, c->J + r, rows);
+}
+
+/* The supporting-plane bounds of one body's spheres (c_i, r_i), i < na, against K objects side
+   by side: b_ki = a_k + g_k·c_i − r_i, stored at bound[i K + k], with each object's least bound
+   (least[k], at sphere arg[k], the first of the least) and the next least (next[k]). One loop
+   over the objects per sphere: branch-free, the compiler vectorizes it across the objects. */
+static __attribute__((noinline)) void plane_bounds(int na, int K, const double *restrict cx, const double *restrict cy,
+                         const double *restrict cz, const double *restrict rad, const double *restrict a,
+                         const double *restrict gx, const double *restrict gy, const double *restrict gz,
+                         double *restrict bound, double *restrict least, double *restrict next,
+                         double *restrict arg)
+{
+    for (int k = 0; k < K; k++) {
+        least[k] = next[k] = INFINITY;
+        arg[k] = 0.0;
+    }
+    for (int i = 0; i < na; i++) {
+        double sx = cx[i], sy = cy[i], sz = cz[i], ri = rad[i], di = (double)i, *restrict bi = bound + (long)i * K;
+        for (int k = 0; k < K; k++) {
+            double v = a[k] + gx[k] * sx + gy[k] * sy + gz[k] * sz - ri, lo = least[k], nx = next[k], at = arg[k];
+            double high = v > lo ? v : lo, low = v < lo ? v : lo;
+            double second = high < nx ? high : nx; /* the next least: min(next, max(v, least)) */
+            bi[k] = v;
+            arg[k] = v < lo ? di : at;
+            next[k] = second;
+            least[k] = low;
+        }
+    }
+}
+
+/* The world pairs e0 … e0 + K − 1 (rows r0 … of the call) of one body (spheres a0 … a1 − 1, the
+   ball (C, radius) holding them) against objects of one solid each, side by side: per object
+   φ_k(C) and its (sub)gradient g_k (base frame) at C, so that φ_k(c_i) − r_i ≥ a_k + g_k·c_i − r_i
+   with a_k = φ_k(C) − g_k·C (world_minimum's supporting plane); an object whose ball bound
+   φ_k(C) − radius is ≥ far is clipped; the others' bounds for every sphere (plane_bounds); then
+   per object the row of least bound is evaluated, and the other rows only when the next least
+   bound is not above the least so far (each such row whose own bound is not). */
+static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, int K, int rows, const double *C,
+                      double radius)
+{
+    const int *B = m->exact_block + 5 * e0;
+    int S = m->n_spheres, E = m->n_exact, a0 = B[1], na = B[2] - B[1], live = 0;
+    const double *cx = w->c + a0, *cy = w->c + S + a0, *cz = w->c + 2 * S + a0;
+    double far = c->far, *a = w->run, *gx = a + E, *gy = gx + E, *gz = gy + E;
+    double *least = gz + E, *next = least + E, *arg = next + E, *which = arg + E; /* the live objects */
+    for (int k = 0; k < K; k++) {
+        int solid = m->exact_block[5 * (e0 + k) + 3];
+        const double *T = solid_frame(m, w, solid);
+        double rel[3] = {C[0] - T[9], C[1] - T[10], C[2] - T[11]}, x[3], gl[3], g[3];
+        mat_t_vec(T, rel, x);
+        double phi = point_distance(m, solid, x, gl);
+        if (phi - radius >= far + BOUND_SLACK) {
+            Best none = {far, -1, {0.0, 0.0, 0.0}};
+            finish(m, w, c, r0 + k, e0 + k, rows, &none);
+            continue;
+        }
+        mat_vec(T, gl, g);
+        a[live] = phi - g[0] * C[0] - g[1] * C[1] - g[2] * C[2];
+        gx[live] = g[0];
+        gy[live] = g[1];
+        gz[live] = g[2];
+        which[live++] = (double)k;
+    }
+    double *bound = w->d + m->exact_proxy[e0]; /* na × live ≤ the run's na × K proxy rows */
+    plane_bounds(na, live, cx, cy, cz, m->sphere_radius + a0, a, gx, gy, gz, bound, least, next, arg);
+    for (int l = 0; l < live; l++) {
+        int k = (int)which[l], e = e0 + k, solid = m->exact_block[5 * e + 3], row0 = m->exact_proxy[e];
+        Best best = {far, -1, {0.0, 0.0, 0.0}};
+        if (least[l] < far + BOUND_SLACK) {
+            int first = (int)arg[l];
+            double g[3], dist = world_row(m, w, a0 + first, solid, g);
+            consider(&best, dist, row0 + first, g);
+            if (next[l] <= best.least + BOUND_SLACK)
+                for (int i = 0; i < na; i++)
+                    if (i != first && bound[(long)i * live + l] <= best.least + BOUND_SLACK) {
+                        double h[3], d = world_row(m, w, a0 + i, solid, h);
+                        consider(&best, d, row0 + i, h);
+                    }
+        }
+        finish(m, w, c, r0 + k, e, rows, &best);
+    }
+}
+
+/* The length of the run of rows from r (exact pair e) that world_run evaluates together: the
+   following rows are the following exact pairs, world pairs of the same body against objects
+   of one solid each (0 when row r itself is not such a pair). */
+static int run_length(const Model *m, const Call *c, int r, int e, int rows)
+{
+    const int *B = m->exact_block + 5 * e;
+    if (B[0] || B[4] - B[3] != 1)
+        return 0;
+    int K = 1;
+    while (r + K < rows && e + K < m->n_exact && (c->idx ? c->idx[r + K] : r + K) == e + K) {
+        const int *N = m->exact_block + 5 * (e + K);
+        if (N[0] || N[1] != B[1] || N[2] != B[2] || N[4] - N[3] != 1)
+            break;
+        K++;
+    }
+    return K;
+}
+
 /* Per exact pair: the clipped proxy minimum and its minimizer's Jacobian row, for the exact
    pairs of the call's rows. d[r] = min(far, the least proxy distance of pair e = idx[r]) (every
-   proxy pair that could attain it is evaluated: the bounds of world_minimum and
+   proxy pair that could attain it is evaluated: the bounds of world_minimum, world_run and
    self_minimum), arg[r] = the first proxy pair attaining it where that is below far (−1
    otherwise), and, when J, row r of J = that proxy pair's Jacobian row (0 where arg is −1).
-   Returns 0, or −1 when q is not finite or beyond MAX_MAGNITUDE. */
+   Away from the last call's q, the world pairs of one body come side by side (world_run); near
+   it, each starts from its last minimizer (world_minimum). Returns 0, or −1 when q is not
+   finite or beyond MAX_MAGNITUDE. */
 int cd_signed_distances(const Model *m, const Call *c)
 {
     if (bad_q(m->n, c->q))
@@ -934,24 +1048,25 @@ int cd_signed_distances(const Model *m, const Call *c)
         memset(c->J, 0, (size_t)rows * m->n * sizeof(double));
         memset(w.jstamp, 0, (size_t)m->n_spheres * sizeof(double));
     }
-    for (int r = 0; r < rows; r++) {
+    for (int r = 0; r < rows;) {
         int e = c->idx ? c->idx[r] : r;
         const int *B = m->exact_block + 5 * e;
         const double *ball = m->exact_ball + 8 * e;
-        int ja = m->sphere_joint[B[1]];
+        int ja = m->sphere_joint[B[1]], K = w.near ? 0 : run_length(m, c, r, e, rows);
         double Ca[3];
-        Best best = {c->far, -1, {0.0, 0.0, 0.0}};
         place(w.R + 9 * ja, w.p + 3 * ja, ball, Ca);
+        if (K) {
+            world_run(m, &w, c, r, e, K, rows, Ca, ball[3]);
+            r += K;
+            continue;
+        }
+        Best best = {c->far, -1, {0.0, 0.0, 0.0}};
         if (B[0])
             self_minimum(m, &w, e, Ca, ball, &best);
         else
             world_minimum(m, &w, e, Ca, ball[3], &best);
-        c->d[r] = best.least;
-        c->arg[r] = best.arg;
-        if (best.arg >= 0)
-            w.warm[e] = best.arg + 1;
-        if (c->J && best.arg >= 0)
-            jacobian_row(m, &w, best.arg, best.g, c->J + r, rows);
+        finish(m, &w, c, r, e, rows, &best);
+        r++;
     }
     return 0;
 }
