@@ -17,6 +17,9 @@
  */
 #include <math.h>
 #include <string.h>
+#ifdef __SSE2__
+#include <emmintrin.h>
+#endif
 
 #define MAX_MAGNITUDE 1e6 /* a joint value beyond this is refused (planner._checks) */
 #define PROOF_TOL 1e-6    /* [m] a witness point proves contact when its distance < margin − this */
@@ -93,15 +96,28 @@ typedef struct {
                         calls (the buffer is the caller's), a starting point only */
     int near;        /* this call's q is within WARM_STEP of the last: start from its minimizers */
     double *jstamp;  /* S: 1 when the sphere's point Jacobian is in Jc (jacobian_row's layout) */
-    double *run;     /* 8 × E: a body's objects side by side (world_run): a, g (3), least, next, argmin, which */
+    double *run;     /* (8 + 5 + most) × (E + 2) + 10 S: a body's objects side by side (world_run): planes a, g (3),
+                        least, argmin, hits, which; the body's spheres, each coordinate twice; E + 2 Best;
+                        the bounds (the most spheres of a body × (E + 2)) */
+    double *rows;    /* 6 × (E + 2): a run's Jacobian rows, the points and normals (world_run) */
+    double *screw;   /* 18 n: the joints' screws in the base frame (screws), then each component twice */
+    int n;           /* the joints */
 } Work;
+
+static int cd_most(const Model *m) /* the most spheres on side a of an exact pair */
+{
+    int most = 0;
+    for (int e = 0; e < m->n_exact; e++)
+        most = m->exact_block[5 * e + 2] - m->exact_block[5 * e + 1] > most ? m->exact_block[5 * e + 2] - m->exact_block[5 * e + 1] : most;
+    return most;
+}
 
 int cd_work_size(const Model *m)
 {
     int n = m->n, S = m->n_spheres, K = m->n_solids, C = m->n_clouds;
-    int U = m->n_supports;
+    int U = m->n_supports, most = cd_most(m);
     return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C +
-           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + 8 * m->n_exact;
+           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 18 * n;
 }
 
 static Work layout(const Model *m, double *buf)
@@ -129,6 +145,9 @@ static Work layout(const Model *m, double *buf)
     w.near = 0;
     w.jstamp = w.warm + m->n_exact + n + 1;
     w.run = w.jstamp + S;
+    w.rows = w.run + (8 + 5) * (m->n_exact + 2) + 10 * S + cd_most(m) * (m->n_exact + 2);
+    w.screw = w.rows + 6 * (m->n_exact + 2);
+    w.n = n;
     return w;
 }
 
@@ -912,60 +931,207 @@ typedef struct {
     double *buf; /* the workspace (cd_work_size) */
 } Call;
 
-/* Row r of the call from exact pair e's minimizer: d, arg, the warm start, the Jacobian row. */
-static inline void finish(const Model *m, Work *w, const Call *c, int r, int e, int rows, const Best *best)
+/* The screw of each joint in the base frame (U_j, V_j), so that the velocity of a point c of a
+   body moved by joint j is U_j × c + V_j: (u_j, o_j × u_j) for a revolute joint, (0, u_j) for a
+   prismatic one. Then gᵀ ∂c/∂q_j = U_j·(c × g) + V_j·g (jacobian_rows). */
+static void screws(const Model *m, Work *w)
+{
+    for (int j = 0; j < m->n; j++) {
+        const double *u = w->w + 3 * j, *o = w->o + 3 * j;
+        double *s = w->screw + 6 * j;
+        if (m->revolute[j]) {
+            s[0] = u[0];
+            s[1] = u[1];
+            s[2] = u[2];
+            s[3] = o[1] * u[2] - o[2] * u[1];
+            s[4] = o[2] * u[0] - o[0] * u[2];
+            s[5] = o[0] * u[1] - o[1] * u[0];
+        } else {
+            s[0] = s[1] = s[2] = 0.0;
+            s[3] = u[0];
+            s[4] = u[1];
+            s[5] = u[2];
+        }
+        for (int i = 0; i < 6; i++) /* and each component twice (jacobian_rows's SSE2 operands) */
+            w->screw[6 * m->n + 12 * j + 2 * i] = w->screw[6 * m->n + 12 * j + 2 * i + 1] = s[i];
+    }
+}
+
+/* Jacobian rows k < count of points c_k with unit normals g_k (SoA, padded to an even count):
+   J[j·stride + k] = sign (U_j·(c_k × g_k) + V_j·g_k) for lo ≤ j < hi. Two rows at a time in SSE2
+   registers where the compiler has them, the plain loop otherwise (the same operations in the
+   same order: one row alone comes out as it does beside another). */
+static void jacobian_rows(const Work *w, int count, const double *restrict cx, const double *restrict cy,
+                          const double *restrict cz, const double *restrict gx, const double *restrict gy,
+                          const double *restrict gz, int lo, int hi, double sign, double *restrict J, long stride)
+{
+#ifdef __SSE2__
+    __m128d sg = _mm_set1_pd(sign);
+    for (int k = 0; k < count; k += 2) {
+        __m128d CX = _mm_loadu_pd(cx + k), CY = _mm_loadu_pd(cy + k), CZ = _mm_loadu_pd(cz + k);
+        __m128d GX = _mm_loadu_pd(gx + k), GY = _mm_loadu_pd(gy + k), GZ = _mm_loadu_pd(gz + k);
+        __m128d MX = _mm_sub_pd(_mm_mul_pd(CY, GZ), _mm_mul_pd(CZ, GY));
+        __m128d MY = _mm_sub_pd(_mm_mul_pd(CZ, GX), _mm_mul_pd(CX, GZ));
+        __m128d MZ = _mm_sub_pd(_mm_mul_pd(CX, GY), _mm_mul_pd(CY, GX));
+        for (int j = lo; j < hi; j++) {
+            const double *s = w->screw + 6 * w->n + 12 * j; /* each component twice */
+            __m128d row = _mm_add_pd(_mm_mul_pd(_mm_loadu_pd(s), MX), _mm_mul_pd(_mm_loadu_pd(s + 2), MY));
+            row = _mm_add_pd(row, _mm_mul_pd(_mm_loadu_pd(s + 4), MZ));
+            row = _mm_add_pd(row, _mm_mul_pd(_mm_loadu_pd(s + 6), GX));
+            row = _mm_add_pd(row, _mm_mul_pd(_mm_loadu_pd(s + 8), GY));
+            row = _mm_mul_pd(_mm_add_pd(row, _mm_mul_pd(_mm_loadu_pd(s + 10), GZ)), sg);
+            if (k + 1 < count)
+                _mm_storeu_pd(J + j * stride + k, row);
+            else
+                _mm_store_sd(J + j * stride + k, row);
+        }
+    }
+#else
+    for (int k = 0; k < count; k++) {
+        double mx = cy[k] * gz[k] - cz[k] * gy[k], my = cz[k] * gx[k] - cx[k] * gz[k];
+        double mz = cx[k] * gy[k] - cy[k] * gx[k];
+        for (int j = lo; j < hi; j++) {
+            const double *s = w->screw + 6 * j;
+            double row = s[0] * mx + s[1] * my;
+            row = row + s[2] * mz;
+            row = row + s[3] * gx[k];
+            row = row + s[4] * gy[k];
+            J[j * stride + k] = (row + s[5] * gz[k]) * sign;
+        }
+    }
+#endif
+}
+
+/* The Jacobian row of proxy pair i with unit normal g at J[j·stride]: gᵀ J_c(s) (world),
+   gᵀ (J_c(s) − J_c(t)) (self: only the sphere on the higher joint moves in the columns between
+   the two joints; below both the pair moves rigidly), through jacobian_rows. */
+static void pair_row(const Model *m, const Work *w, int i, const double *g, double *J, long stride)
+{
+    int a = m->pair_a[i], b = m->pair_b[i], S = m->n_spheres;
+    int lo = 0, hi = m->sphere_joint[a], src = a;
+    double sign = 1.0;
+    if (m->pair_self[i]) {
+        int jb = m->sphere_joint[b];
+        if (jb > hi) {
+            lo = hi;
+            hi = jb;
+            src = b;
+            sign = -1.0;
+        } else {
+            lo = jb;
+        }
+    }
+    double c[6] = {w->c[src], 0.0, w->c[S + src], 0.0, w->c[2 * S + src], 0.0};
+    double n[6] = {g[0], 0.0, g[1], 0.0, g[2], 0.0};
+    jacobian_rows(w, 1, c, c + 2, c + 4, n, n + 2, n + 4, lo, hi, sign, J, stride);
+}
+
+/* Row r of the call from exact pair e's minimizer: d, arg, the warm start, and (when jac) the
+   Jacobian row. */
+static inline void finish(const Model *m, Work *w, const Call *c, int r, int e, int rows, const Best *best, int jac)
 {
     c->d[r] = best->least;
     c->arg[r] = best->arg;
     if (best->arg >= 0)
         w->warm[e] = best->arg + 1;
-    if (c->J && best->arg >= 0)
-        jacobian_row(m, w, best->arg, best->g, c->J + r, rows);
+    if (jac && c->J && best->arg >= 0)
+        pair_row(m, w, best->arg, best->g, c->J + r, rows);
 }
 
-/* The supporting-plane bounds of one body's spheres (c_i, r_i), i < na, against K objects side
-   by side: b_ki = a_k + g_k·c_i − r_i, stored at bound[i K + k], with each object's least bound
-   (least[k], at sphere arg[k], the first of the least) and the next least (next[k]). One loop
-   over the objects per sphere: branch-free, the compiler vectorizes it across the objects. */
-static __attribute__((noinline)) void plane_bounds(int na, int K, const double *restrict cx, const double *restrict cy,
-                         const double *restrict cz, const double *restrict rad, const double *restrict a,
-                         const double *restrict gx, const double *restrict gy, const double *restrict gz,
-                         double *restrict bound, double *restrict least, double *restrict next,
-                         double *restrict arg)
+/* Supporting-plane bounds of one body's spheres (c_i, r_i), i < na, against K objects side by
+   side: b_ki = a_k + g_k·c_i − r_i, stored at bound[i K + k], with per object the least bound
+   least[k] and the first sphere attaining it arg[k]. The spheres come as sp[10 i …] = (x, x,
+   y, y, z, z, r, r, i, i); the objects two at a time in SSE2 registers where the compiler has
+   them (x86-64 always does; the plain loop is the same arithmetic). K is even. */
+static __attribute__((noinline)) void plane_bounds(int na, int K, const double *restrict sp, const double *restrict a,
+                                                   const double *restrict gx, const double *restrict gy,
+                                                   const double *restrict gz, double *restrict bound,
+                                                   double *restrict least, double *restrict arg)
 {
-    for (int k = 0; k < K; k++) {
-        least[k] = next[k] = INFINITY;
-        arg[k] = 0.0;
-    }
-    for (int i = 0; i < na; i++) {
-        double sx = cx[i], sy = cy[i], sz = cz[i], ri = rad[i], di = (double)i, *restrict bi = bound + (long)i * K;
-        for (int k = 0; k < K; k++) {
-            double v = a[k] + gx[k] * sx + gy[k] * sy + gz[k] * sz - ri, lo = least[k], nx = next[k], at = arg[k];
-            double high = v > lo ? v : lo, low = v < lo ? v : lo;
-            double second = high < nx ? high : nx; /* the next least: min(next, max(v, least)) */
-            bi[k] = v;
-            arg[k] = v < lo ? di : at;
-            next[k] = second;
-            least[k] = low;
+#ifdef __SSE2__
+    for (int k = 0; k < K; k += 2) {
+        __m128d A = _mm_loadu_pd(a + k), X = _mm_loadu_pd(gx + k), Y = _mm_loadu_pd(gy + k);
+        __m128d Z = _mm_loadu_pd(gz + k), lo = _mm_set1_pd(INFINITY), at = _mm_setzero_pd();
+        for (int i = 0; i < na; i++) {
+            const double *t = sp + 10 * i;
+            __m128d v = _mm_add_pd(_mm_add_pd(A, _mm_mul_pd(X, _mm_loadu_pd(t))), _mm_mul_pd(Y, _mm_loadu_pd(t + 2)));
+            v = _mm_sub_pd(_mm_add_pd(v, _mm_mul_pd(Z, _mm_loadu_pd(t + 4))), _mm_loadu_pd(t + 6));
+            __m128d less = _mm_cmplt_pd(v, lo);
+            _mm_storeu_pd(bound + (long)i * K + k, v);
+            at = _mm_or_pd(_mm_and_pd(less, _mm_loadu_pd(t + 8)), _mm_andnot_pd(less, at));
+            lo = _mm_min_pd(v, lo);
         }
+        _mm_storeu_pd(least + k, lo);
+        _mm_storeu_pd(arg + k, at);
     }
+#else
+    for (int k = 0; k < K; k++) {
+        double lo = INFINITY, at = 0.0;
+        for (int i = 0; i < na; i++) {
+            const double *t = sp + 10 * i;
+            double v = a[k] + gx[k] * t[0] + gy[k] * t[2] + gz[k] * t[4] - t[6];
+            bound[(long)i * K + k] = v;
+            at = v < lo ? t[8] : at;
+            lo = v < lo ? v : lo;
+        }
+        least[k] = lo;
+        arg[k] = at;
+    }
+#endif
+}
+
+/* hit[k] = how many of the bounds bound[i K + k], i < na, are ≤ thr[k] (K even). */
+static __attribute__((noinline)) void bound_hits(int na, int K, const double *restrict bound,
+                                                 const double *restrict thr, double *restrict hit)
+{
+#ifdef __SSE2__
+    for (int k = 0; k < K; k += 2) {
+        __m128d t = _mm_loadu_pd(thr + k);
+        __m128i count = _mm_setzero_si128(); /* a lane's mask is −1 where the bound is ≤ thr */
+        for (int i = 0; i < na; i++)
+            count = _mm_sub_epi64(count, _mm_castpd_si128(_mm_cmple_pd(_mm_loadu_pd(bound + (long)i * K + k), t)));
+        long long c[2];
+        _mm_storeu_si128((__m128i *)c, count);
+        hit[k] = (double)c[0];
+        hit[k + 1] = (double)c[1];
+    }
+#else
+    for (int k = 0; k < K; k++) {
+        hit[k] = 0.0;
+        for (int i = 0; i < na; i++)
+            hit[k] += bound[(long)i * K + k] <= thr[k];
+    }
+#endif
 }
 
 /* The world pairs e0 … e0 + K − 1 (rows r0 … of the call) of one body (spheres a0 … a1 − 1, the
-   ball (C, radius) holding them) against objects of one solid each, side by side: per object
-   φ_k(C) and its (sub)gradient g_k (base frame) at C, so that φ_k(c_i) − r_i ≥ a_k + g_k·c_i − r_i
-   with a_k = φ_k(C) − g_k·C (world_minimum's supporting plane); an object whose ball bound
-   φ_k(C) − radius is ≥ far is clipped; the others' bounds for every sphere (plane_bounds); then
-   per object the row of least bound is evaluated, and the other rows only when the next least
-   bound is not above the least so far (each such row whose own bound is not). */
+   ball (C, radius) holding them) against objects of one solid each, side by side. φ_k is convex
+   and g_k a (sub)gradient of it at C, so φ_k(c_i) − r_i ≥ φ_k(C) + g_k·(c_i − C) − r_i (the
+   supporting plane of world_minimum). Per object: φ_k and g_k at C; an object whose ball bound
+   φ_k(C) − radius is ≥ far is clipped; the others' planes bound every sphere (plane_bounds); the
+   sphere of least bound is evaluated; then the other spheres whose bound is not above the least
+   distance so far (bound_hits counts them: usually none). */
 static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, int K, int rows, const double *C,
                       double radius)
 {
     const int *B = m->exact_block + 5 * e0;
-    int S = m->n_spheres, E = m->n_exact, a0 = B[1], na = B[2] - B[1], live = 0;
-    const double *cx = w->c + a0, *cy = w->c + S + a0, *cz = w->c + 2 * S + a0;
+    int S = m->n_spheres, E = m->n_exact + 2, a0 = B[1], na = B[2] - B[1], live = 0;
+    const double *cx = w->c + a0, *cy = w->c + S + a0, *cz = w->c + 2 * S + a0, *rad = m->sphere_radius + a0;
     double far = c->far, *a = w->run, *gx = a + E, *gy = gx + E, *gz = gy + E;
-    double *least = gz + E, *next = least + E, *arg = next + E, *which = arg + E; /* the live objects */
+    double *least = gz + E, *arg = least + E, *hit = arg + E, *which = hit + E, *sp = which + E;
+    Best *best = (Best *)(sp + 10 * S); /* each live object's minimizer so far */
+    double *bound = (double *)(best + E); /* na × (live, padded) */
+    double *jx = w->rows, *jy = jx + E, *jz = jy + E, *nx = jz + E, *ny = nx + E, *nz = ny + E;
+    for (int k = 0; k < K + 1; k++)
+        jx[k] = jy[k] = jz[k] = nx[k] = ny[k] = nz[k] = 0.0;
+    for (int i = 0; i < na; i++) {
+        double *t = sp + 10 * i;
+        t[0] = t[1] = cx[i];
+        t[2] = t[3] = cy[i];
+        t[4] = t[5] = cz[i];
+        t[6] = t[7] = rad[i];
+        t[8] = t[9] = (double)i;
+    }
     for (int k = 0; k < K; k++) {
         int solid = m->exact_block[5 * (e0 + k) + 3];
         const double *T = solid_frame(m, w, solid);
@@ -974,7 +1140,7 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
         double phi = point_distance(m, solid, x, gl);
         if (phi - radius >= far + BOUND_SLACK) {
             Best none = {far, -1, {0.0, 0.0, 0.0}};
-            finish(m, w, c, r0 + k, e0 + k, rows, &none);
+            finish(m, w, c, r0 + k, e0 + k, rows, &none, 0);
             continue;
         }
         mat_vec(T, gl, g);
@@ -984,24 +1150,45 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
         gz[live] = g[2];
         which[live++] = (double)k;
     }
-    double *bound = w->d + m->exact_proxy[e0]; /* na × live ≤ the run's na × K proxy rows */
-    plane_bounds(na, live, cx, cy, cz, m->sphere_radius + a0, a, gx, gy, gz, bound, least, next, arg);
+    int even = live + (live & 1);
+    a[live] = INFINITY; /* the padding to an even count */
+    gx[live] = gy[live] = gz[live] = 0.0;
+    plane_bounds(na, even, sp, a, gx, gy, gz, bound, least, arg);
     for (int l = 0; l < live; l++) {
-        int k = (int)which[l], e = e0 + k, solid = m->exact_block[5 * e + 3], row0 = m->exact_proxy[e];
-        Best best = {far, -1, {0.0, 0.0, 0.0}};
+        int e = e0 + (int)which[l], first = (int)arg[l], solid = m->exact_block[5 * e + 3];
+        Best *b = best + l;
+        b->least = far;
+        b->arg = -1;
+        b->g[0] = b->g[1] = b->g[2] = 0.0;
         if (least[l] < far + BOUND_SLACK) {
-            int first = (int)arg[l];
             double g[3], dist = world_row(m, w, a0 + first, solid, g);
-            consider(&best, dist, row0 + first, g);
-            if (next[l] <= best.least + BOUND_SLACK)
-                for (int i = 0; i < na; i++)
-                    if (i != first && bound[(long)i * live + l] <= best.least + BOUND_SLACK) {
-                        double h[3], d = world_row(m, w, a0 + i, solid, h);
-                        consider(&best, d, row0 + i, h);
-                    }
+            consider(b, dist, m->exact_proxy[e] + first, g);
         }
-        finish(m, w, c, r0 + k, e, rows, &best);
+        least[l] = b->least + BOUND_SLACK; /* the threshold: the least so far, or far */
     }
+    least[live] = -INFINITY;
+    bound_hits(na, even, bound, least, hit);
+    for (int l = 0; l < live; l++) {
+        int k = (int)which[l], e = e0 + k, first = (int)arg[l], solid = m->exact_block[5 * e + 3];
+        Best *b = best + l;
+        for (int i = 0; hit[l] > 1.0 && i < na; i++) /* besides the first, a sphere whose bound is ≤ d* */
+            if (i != first && bound[(long)i * even + l] <= b->least + BOUND_SLACK) {
+                double h[3], d = world_row(m, w, a0 + i, solid, h);
+                consider(b, d, m->exact_proxy[e] + i, h);
+            }
+        finish(m, w, c, r0 + k, e, rows, b, 0);
+        if (b->arg >= 0) { /* the minimizer's centre and normal (rows left out: 0) */
+            int at = m->pair_a[b->arg];
+            jx[k] = w->c[at];
+            jy[k] = w->c[S + at];
+            jz[k] = w->c[2 * S + at];
+            nx[k] = b->g[0];
+            ny[k] = b->g[1];
+            nz[k] = b->g[2];
+        }
+    }
+    if (c->J)
+        jacobian_rows(w, K, jx, jy, jz, nx, ny, nz, 0, m->sphere_joint[a0], 1.0, c->J + r0, rows);
 }
 
 /* The length of the run of rows from r (exact pair e) that world_run evaluates together: the
@@ -1046,7 +1233,7 @@ int cd_signed_distances(const Model *m, const Call *c)
     last[m->n] = 1.0;
     if (c->J) {
         memset(c->J, 0, (size_t)rows * m->n * sizeof(double));
-        memset(w.jstamp, 0, (size_t)m->n_spheres * sizeof(double));
+        screws(m, &w);
     }
     for (int r = 0; r < rows;) {
         int e = c->idx ? c->idx[r] : r;
@@ -1065,7 +1252,7 @@ int cd_signed_distances(const Model *m, const Call *c)
             self_minimum(m, &w, e, Ca, ball, &best);
         else
             world_minimum(m, &w, e, Ca, ball[3], &best);
-        finish(m, &w, c, r, e, rows, &best);
+        finish(m, &w, c, r, e, rows, &best, 1);
         r++;
     }
     return 0;
