@@ -395,6 +395,29 @@ def main() -> None:
         "(`#pragma omp simd`, `-fopenmp-simd`): 46.2 to 50.8 µs before against 48.1 to 65.0 µs "
         "after (load 3.3 to 4). What remains is per-pair work that vectorizes only across "
         "pairs: the world pairs of one body against all objects of one kind at once.",
+        "- A body's world pairs side by side (`world_run`): φ_k and ∇φ_k at the body's ball centre "
+        "per object (scalar), then one loop over the body's spheres that bounds all its objects at "
+        "once, two objects per SSE2 register (each object's least bound and its sphere; the bounds "
+        "are stored and then counted against each object's least distance, so only objects with a "
+        "second candidate are scanned); and the minimizers' Jacobian rows as U_j·(c × g) + V_j·g "
+        "from the joints' screws (U_j, V_j) = (u_j, o_j × u_j), two rows per register, one routine "
+        "for every row (so a row is the same on every path; it differs from `proxy_distances`' "
+        "gᵀ J_c by at most 4.4e-16 on 1,200 random configurations of 4 scenarios, the tests allow "
+        "1e-13). d and the minimizer index are bit for bit as before. Instruction counts "
+        "(callgrind, the compiled call only, 1000 random configurations, unclipped with J): "
+        "bookshelf_thin 337 to THIN thousand per call, table_pick 221 to 188 thousand. Tried and "
+        "not kept: the same loop left to GCC's vectorizer (311 thousand on bookshelf_thin: its "
+        "least/argmin state went through memory, 26 instructions per sphere-object bound), and a "
+        "second SSE2 pass with the supporting plane at the evaluated sphere's centre instead of "
+        "the rescan (314 thousand).",
+        "- Where the unclipped time goes now (bookshelf_thin, THIN thousand instructions per call): "
+        "the sphere-object bounds about 50 (2,688 bounds, 18 instructions per pair of objects and "
+        "sphere with the argmin blend), the rescan of objects with a second candidate about 10 (the "
+        "bound at the ball centre is loose at a box's edges and corners, so most objects have one), "
+        "the 21 self pairs about 30 (1,400 per pair: the separable bound and whole rows of square "
+        "roots), the Jacobian rows about 45, the 3 × 3 rotations of centres and normals about 30, "
+        "φ at the ball centres and at the candidates about 35. 20 µs there needs about 130 "
+        "thousand: every one of these halved, not one of them removed.",
         "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
         f"{load_after[0]:.2f} after.",

@@ -14,6 +14,9 @@
  * exact pair form a block (every sphere of a body against every shape of an object, or every
  * sphere of another body) evaluated by loops over the spheres that the compiler vectorizes;
  * J is column-major (J[j P + i] = ∂d_i/∂q_j), so each column of a block is written contiguously.
+ * cd_signed_distances takes the world pairs of one body together (world_run): the objects side
+ * by side, two per SSE2 register (x86-64's baseline; a plain loop elsewhere), and the Jacobian
+ * rows of its minimizers from the joints' screws, two rows at a time.
  */
 #include <math.h>
 #include <string.h>
