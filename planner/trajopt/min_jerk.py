@@ -49,7 +49,7 @@ from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
 from planner.trajopt.nlp import HandNLP, hand_nlp, interval_excess, velocity_excess
 from planner.trajopt.qp import qp_solvers, solve_joint_qp
-from planner.trajopt.reduced import ReducedCost, reduced_nlp
+from planner.trajopt.reduced import ReducedCost, reduced_nlp, time_hessian
 from planner.trajopt.transcription import (
     LIMIT_MARGIN,
     RATE_MARGIN,
@@ -548,9 +548,18 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
             seen[key] = (out, local)
         return seen[key][0]
 
+    # through fixed configurations, the QP's cost while no inequality binds is the reduced
+    # cost at those configurations: its Hessian in the times gives the search Newton's step
+    held = None
+    if pb.solver != "ipopt" and end is not None and all(v.kind == "q" and v.tol == 0.0 for v in pb.via):
+        held = np.vstack([pb.q0, *(v.value for v in pb.via), end])
+
     def evaluate(s):
         _, _, record, f = solve_at(s)
-        return f, record["via_gradient"]
+        if held is None or record.get("kkt_joints") != pb.arm.n:
+            return f, record["via_gradient"]
+        reduced = ReducedCost(pb.layout, [v.stop for v in pb.via], s)
+        return f, record["via_gradient"], None if reduced.M is None else reduced.hessian(held, free)
 
     if free.any() and pb.solver != "ipopt" and any(r is not None for r in (pb.v_max, pb.a_max, pb.j_max)):
         try:
@@ -592,7 +601,8 @@ def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
     nlp, build = reduced_nlp(arm, tuple(v.signature() for v in pb.via), kind)
     end_target = HandNLP.parameters(0.0, None if kind == "q" else pb.target)
     stops = [v.stop for v in pb.via]
-    state: dict = {"Z": start, "lam": None}
+    # the last solve: its Z, multipliers, times and tangent dZ/ds (the next start is Z + dZ/ds Δs)
+    state: dict = {"Z": start, "lam": None, "s": None, "tangent": None}
     seen: dict[bytes, tuple] = {}
 
     def reduced_at(s):
@@ -601,17 +611,32 @@ def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
             reduced = ReducedCost(layout, stops, s)
             if reduced.M is None:
                 raise _NotReduced
+            Z0 = state["Z"]
+            if state["tangent"] is not None:
+                x0 = Z0.ravel(order="F") + state["tangent"] @ (np.asarray(s) - state["s"])
+                Z0 = x0.reshape(Z0.shape[1], Z0.shape[0]).T
             Z, lam, rec = nlp.solve(
-                reduced.M, pb.q0, pb.via, end_target, state["Z"], q_goal=end, multipliers=state["lam"]
+                reduced.M,
+                pb.q0,
+                pb.via,
+                end_target,
+                Z0,
+                q_goal=end,
+                multipliers=state["lam"],
+                kkt=bool(free.any()),
             )
-            state.update(Z=Z, lam=lam)
+            state.update(Z=Z, lam=lam, s=np.array(s, dtype=float), tangent=None)
             Y = np.vstack([pb.q0, Z.T])
-            seen[key] = (Z, reduced.value(Y), reduced.gradient(Y), rec)
+            curvature = None
+            if free.any():
+                with contextlib.suppress(np.linalg.LinAlgError):  # then BFGS's step, from Z
+                    curvature, state["tangent"] = time_hessian(layout, stops, s, Y, rec.pop("kkt"), free)
+            seen[key] = (Z, reduced.value(Y), reduced.gradient(Y), curvature, rec)
         return seen[key]
 
     # the times to 1e-9 (normalized): the cost is stationary there, its error O(1e-18)
-    s, solves = search(lambda s: reduced_at(s)[1:3], s0, free, xtol=1e-9) if free.any() else (s0, 1)
-    Z, f_reduced, _, _ = reduced_at(s)
+    s, solves = search(lambda s: reduced_at(s)[1:4], s0, free, xtol=1e-9) if free.any() else (s0, 1)
+    Z, f_reduced, _, _, _ = reduced_at(s)
     if not all(arm.within_limits(z, tol=0.0) for z in Z.T):
         raise _NotReduced
     via = tuple(Via.joint(z, t=v.t, stop=v.stop) for z, v in zip(Z[:, :-1].T, pb.via, strict=True))
@@ -620,7 +645,7 @@ def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
     x, mult, record, f = _solve_qp(joint, lb, ub, bezier_bounds(layout, arm, pb.q0, Z[:, -1]), s)
     if record["kkt_joints"] != arm.n or abs(f - f_reduced) > 1e-9 * max(f, 1.0):
         raise _NotReduced
-    spent = [out[3] for out in seen.values()]
+    spent = [out[4] for out in seen.values()]
     record.update(solver="ipopt", status=spent[-1]["status"], build_time=build)
     record["solve_time"] += sum(r["solve_time"] for r in spent)
     record["iterations"] = sum(r["iterations"] for r in spent)
@@ -902,14 +927,15 @@ def min_jerk(
         put a stop on a knot, t = k T / (K − 1), for the accuracy of the rest of the motion).
         A via at t constrains the exact cubic at t (not the nearest knot). Free times are
         optimized by a nested search over solves at fixed times, each giving the cost's
-        exact gradient in the times from the via rows' multipliers. Configurations go into
-        the joint QP; hand points make the default solver IPOPT. With the joint cost, IPOPT
-        solves the small problem on the via configurations (:mod:`planner.trajopt.reduced`;
-        Newton's method from the last solve within a time search) and the joint QP through
-        them gives the motion, which is the whole NLP's optimum when no inequality binds
-        (``info["kkt_joints"]`` = n; ``status`` that of the last small solve, "newton" for
-        Newton's); otherwise, and for the hand cost, IPOPT solves the whole
-        transcription, started from that joint-cost optimum (or the joint QP through
+        exact gradient in the times from the via rows' multipliers (and, for the joint cost
+        where no inequality binds, its Hessian: Newton's step, :func:`planner.trajopt.via.search`).
+        Configurations go into the joint QP; hand points make the default solver IPOPT. With
+        the joint cost, IPOPT solves the small problem on the via configurations
+        (:mod:`planner.trajopt.reduced`; Newton's method from the last solve within a time
+        search) and the joint QP through them gives the motion, which is the whole NLP's
+        optimum when no inequality binds (``info["kkt_joints"]`` = n; ``status`` that of the
+        last small solve, "newton" for Newton's); otherwise, and for the hand cost, IPOPT
+        solves the whole transcription, started from that joint-cost optimum (or the joint QP through
         numeric-IK configurations of the hand points). The result's
         ``info["via"]`` lists per via point its time t [s], ``free``, ``error`` (max_j |Δq_j|
         [rad] or the hand's distance [m]), ``rot_error`` [rad] (a pose), ``speed`` and

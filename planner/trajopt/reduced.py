@@ -26,7 +26,14 @@ serves every time), or, from the last solve of a time search, by Newton's method
 solve's active set (:meth:`ReducedNLP.newton`: 1–6 steps where IPOPT restarts its barrier).
 The joint limits are not rows of it: the configurations and the motion are checked against
 them afterwards. The gradient of V in the times at fixed Z (:meth:`ReducedCost.gradient`)
-is the envelope gradient of the free-time search. Passing Z to the joint QP as configuration
+is the envelope gradient of the free-time search, and its Hessian
+
+    d²V*/ds² = ∂²V/∂s² + ∂²V/∂s∂Z dZ*/ds     (:func:`time_hessian`)
+
+(∂²V/∂s² in closed form, :meth:`ReducedCost.hessian`; dZ*/ds from the KKT system of the small
+NLP on its active set, :meth:`ReducedNLP.kkt_matrix`) its Newton step
+(:func:`planner.trajopt.via.search`: 5–6 solves for 5 free via points instead of 15–20);
+dZ*/ds also predicts the next solve's start, Z* + dZ*/ds Δs. Passing Z to the joint QP as configuration
 via points gives the transcription's variables; when every joint of that QP is on its KKT fast
 path (no inequality row binds: :func:`planner.trajopt.qp.solve_joint_qp`), the pair is a KKT
 point of the whole transcription NLP (the QP's conditions in x, the small NLP's in Z), which
@@ -56,7 +63,14 @@ from planner.trajopt.qp import propagation
 from planner.trajopt.transcription import Layout
 from planner.trajopt.via import locate, weights
 
-__all__ = ["ReducedCost", "ReducedNLP", "reduced_nlp"]
+__all__ = ["ReducedCost", "ReducedNLP", "reduced_nlp", "time_hessian"]
+
+
+#: The shortest step of Newton's line search (:meth:`ReducedNLP.newton`): below it the run
+#: stops (converged within rounding, else failed: IPOPT solves instead). Measured on the
+#: toleranced poses of benchmarks/trajopt.py: a run on a wrong active set stalls with 20
+#: halvings per step down to 1e-6, ~25 ms before IPOPT took over.
+_MIN_STEP = 1e-3
 
 
 class ReducedCost:
@@ -73,6 +87,7 @@ class ReducedCost:
         N, m = layout.intervals, len(s)
         self.h, self.m = layout.h, m
         rows, rates, S = [Gq[-1], Gv[-1], Ga[-1]], [np.zeros(N)] * 3, [np.zeros(m + 2) for _ in range(3)]
+        curvatures = [np.zeros(N)] * 3
         S[0][0], S[0][-1] = -1.0, 1.0
         owner = [-1, -1, -1]
         for i, (stop, si) in enumerate(zip(stops, s, strict=True)):
@@ -80,7 +95,7 @@ class ReducedCost:
             e = np.zeros(N)
             e[k] = 1.0
             for order in (0, 1, 2) if stop else (0,):
-                for out, r in ((rows, order), (rates, order + 1)):
+                for out, r in ((rows, order), (rates, order + 1), (curvatures, order + 2)):
                     w = weights(tau, r)
                     out.append(w[0] * Gq[k] + w[1] * Gv[k] + w[2] * Ga[k] + w[3] * e)
                 row = np.zeros(m + 2)
@@ -89,6 +104,7 @@ class ReducedCost:
                 S.append(row)
                 owner.append(i)
         self.A, self.rates, self.S, self.owner = np.array(rows), np.array(rates), np.array(S), np.array(owner)
+        self.curvatures = np.array(curvatures)
         self.d = 1.0 / np.linalg.norm(self.A, axis=1)
         _, self.R = np.linalg.qr((self.A * self.d[:, None]).T)
         pivots = np.abs(np.diag(self.R))
@@ -114,11 +130,60 @@ class ReducedCost:
         derivative of joint j's cubic at s_v (the QP's envelope gradient with its multipliers
         −2 h_s w, :func:`planner.trajopt.min_jerk`).
         """
-        C = self.S @ Y
-        W = self.d[:, None] * np.linalg.solve(self.R, np.linalg.solve(self.R.T, self.d[:, None] * C))
+        W = self._P() @ Y
         D = self.rates @ (self.A.T @ W)
         terms = -2.0 * self.h * np.sum(W * D, axis=1)
         return np.array([terms[self.owner == i].sum() for i in range(self.m)])
+
+    def _inverse(self, X: np.ndarray) -> np.ndarray:
+        """Return (A Aᵀ)⁻¹ X = D R⁻¹ R⁻ᵀ D X (rows × ...)."""
+        return self.d[:, None] * np.linalg.solve(self.R, np.linalg.solve(self.R.T, self.d[:, None] * X))
+
+    def hessian(self, Y: np.ndarray, free) -> np.ndarray:
+        """Return ∂²V/∂s² (m, m) at Y ((m + 2, n) as in :meth:`gradient`), Y held, over the free times.
+
+        With G = A Aᵀ, W = G⁻¹ S Y, U = Aᵀ W (the optimal jerks), Ȧ_k = ∂A/∂s_k (the rows of via
+        point k: the next derivative of the cubic) and Ä_k (the one after):
+
+            ∂W/∂s_k = −G⁻¹ (Ȧ_k U + A Ȧ_kᵀ W),   ∂U/∂s_k = Ȧ_kᵀ W + Aᵀ ∂W/∂s_k,
+            ∂²V/∂s_i∂s_k = −2 h_s ⟨∂W/∂s_k, Ȧ_i U⟩ + ⟨W, Ȧ_i ∂U/∂s_k⟩ + δ_ik ⟨W, Ä_i U⟩
+
+        (⟨·,·⟩ the sum of the elementwise product), the derivative of :meth:`gradient`'s
+        −2 h_s ⟨W, Ȧ_i U⟩. ``free`` (m,) the mask of free times: the other rows and columns are 0.
+        """
+        G_inv = self._inverse(np.eye(self.A.shape[0]))
+        W = G_inv @ (self.S @ Y)
+        U = self.A.T @ W
+        RU = self.rates @ U
+        mask = np.asarray(free, dtype=bool)
+        owners = self.owner[:, None] == np.arange(self.m)[None, :]  # (rows, m)
+        H = np.zeros((self.m, self.m))
+        for k in np.flatnonzero(mask):
+            mine = owners[:, k : k + 1]
+            lifted = self.rates.T @ np.where(mine, W, 0.0)  # Ȧ_kᵀ W
+            dW = -G_inv @ (np.where(mine, RU, 0.0) + self.A @ lifted)
+            dU = lifted + self.A.T @ dW
+            per_row = np.sum(dW * RU + W * (self.rates @ dU), axis=1)
+            per_row += np.where(mine[:, 0], np.sum(W * (self.curvatures @ U), axis=1), 0.0)
+            H[:, k] = per_row @ owners
+        H = -2.0 * self.h * np.where(np.outer(mask, mask), H, 0.0)
+        return (H + H.T) / 2.0
+
+    def _P(self) -> np.ndarray:
+        """Return P = D R⁻¹ R⁻ᵀ D S = (A Aᵀ)⁻¹ S (rows × (m + 2)): the weights W = P Y of :meth:`gradient`."""
+        return self._inverse(self.S)
+
+    def gradient_jacobian(self, Y: np.ndarray) -> np.ndarray:
+        """Return ∂(∂V/∂s_v)/∂Y (m, m + 2, n) at Y, the times held: the derivative of :meth:`gradient`.
+
+        With W = P Y and D = G W (G = (∂A/∂s) Aᵀ, P of :meth:`_P`), row r's term −2 h_s Σ_j
+        W_rj D_rj is bilinear in Y: its derivative in Y_kj is −2 h_s (P_rk D_rj + (G P)_rk W_rj).
+        """
+        P = self._P()
+        GP = self.rates @ (self.A.T @ P)
+        W, D = P @ Y, GP @ Y
+        terms = -2.0 * self.h * (P[:, :, None] * D[:, None, :] + GP[:, :, None] * W[:, None, :])
+        return np.array([terms[self.owner == i].sum(axis=0) for i in range(self.m)])
 
 
 def _targets(vias) -> np.ndarray:
@@ -301,9 +366,9 @@ class ReducedNLP:
                 if r_trial <= (1.0 - 1e-4 * alpha) * r:
                     break
                 alpha *= 0.5
-                if alpha < 1e-6:
+                if alpha < _MIN_STEP:
                     break
-            if alpha < 1e-6:
+            if alpha < _MIN_STEP:
                 if converged(state, 100.0):
                     break
                 return None
@@ -344,13 +409,32 @@ class ReducedNLP:
         K = np.block([[H + delta * np.eye(n_free), J.T], [J, np.zeros((n_eq, n_eq))]])
         return np.linalg.solve(K, -np.r_[grad, c])
 
-    def solve(self, M, q0, vias, end_target, Z0, *, q_goal=None, multipliers=None):
+    def kkt_matrix(self, x, p, bounds, row_bounds, multipliers) -> tuple[np.ndarray, np.ndarray]:
+        """Return (free, K): the KKT matrix K = [H Jᵀ; J 0] at a solution x on its active set.
+
+        The active set from the multipliers (λ_x, λ_g) as :meth:`newton` takes it
+        (:func:`_active`); ``free`` (size,) the variables not held at a bound, H the Hessian of
+        f + λᵀg on them, J the active rows' Jacobian on them. K [dx; dλ] = [−∂(∇f)/∂θ; 0] gives
+        the solution's derivative dx/dθ in a parameter θ of the cost only (:func:`time_hessian`).
+        """
+        (lb, ub), (lbg, ubg) = bounds, row_bounds
+        fixed, _ = _active(lb, ub, multipliers[0])
+        eq, _ = _active(lbg, ubg, multipliers[1])
+        lam = np.where(eq, np.asarray(multipliers[1], dtype=float), 0.0)
+        _, _, _, J, H = self._derivatives(np.asarray(x, dtype=float), p, lam)
+        free = ~fixed
+        H, J = H[np.ix_(free, free)], J[np.ix_(eq, free)]
+        K = np.block([[H, J.T], [J, np.zeros((J.shape[0], J.shape[0]))]])
+        return free, K
+
+    def solve(self, M, q0, vias, end_target, Z0, *, q_goal=None, multipliers=None, kkt: bool = False):
         """Solve from Z0 (n, m + 1): returns (Z (n, m + 1), (λ_x, λ_g), record).
 
         ``vias`` the :class:`~planner.trajopt.via.Via` points of the signatures (their
         tolerances set the hand rows' bounds, a configuration's value ± tol its z bounds),
         ``end_target`` the 13 end parameters, ``q_goal`` the fixed end (kind "q"),
         ``multipliers`` a previous solve's (λ_x, λ_g) (IPOPT then starts from them too).
+        With ``kkt``, the record's ``kkt`` is :meth:`kkt_matrix` at the solution.
         Raises :class:`InfeasibleProblem` or :class:`NotConverged` with IPOPT's status.
         """
         n, m = self.n, self.m
@@ -379,6 +463,8 @@ class ReducedNLP:
             x, lam_x, lam_g, iterations = newton
             Z = x.reshape(m + 1, n).T
             record = {"status": "newton", "iterations": iterations, "solve_time": time.perf_counter() - start}
+            if kkt:
+                record["kkt"] = self.kkt_matrix(x, p, (lb, ub), (lbg, ubg), (lam_x, lam_g))
             return Z, (lam_x, lam_g), record
         solver = self.solver
         if multipliers is not None:  # IPOPT from them too (the warm-start options)
@@ -405,7 +491,43 @@ class ReducedNLP:
         Z = np.asarray(res["x"]).ravel().reshape(m + 1, n).T
         lam = (np.asarray(res["lam_x"]).ravel(), np.asarray(res["lam_g"]).ravel())
         record = {"status": status, "iterations": int(stats["iter_count"]), "solve_time": elapsed}
+        if kkt:
+            record["kkt"] = self.kkt_matrix(np.asarray(res["x"]).ravel(), p, (lb, ub), (lbg, ubg), lam)
         return Z, lam, record
+
+
+def time_hessian(layout: Layout, stops, s, Y: np.ndarray, kkt, free) -> tuple[np.ndarray, np.ndarray]:
+    """Return (d²V*/ds² (m, m), dZ*/ds (n (m + 1), m)) of the reduced optimum at the normalized times s.
+
+    V*(s) = V(s, Z*(s)), Z* the solution of the reduced NLP; dZ*/ds in the NLP's variable
+    order x = vec(Z) (column-major), 0 for the variables held at a bound.
+
+    Its gradient is ∂V/∂s at Z* (the rows do not depend on s: envelope theorem), so
+
+        d²V*/ds² = ∂²V/∂s² + ∂²V/∂s∂Z dZ*/ds,    K [dZ*/ds; dλ/ds] = [−∂²V/∂Z∂s; 0]
+
+    with ∂²V/∂s² of :meth:`ReducedCost.hessian`, ∂²V/∂s∂Z of :meth:`ReducedCost.gradient_jacobian`, and
+    K = (free, KKT matrix) of :meth:`ReducedNLP.kkt_matrix` at the solve. ``Y`` (m + 2, n) = [q0, Z*ᵀ],
+    ``free`` (m,) the mask of free times: the rows and columns of the others are 0. The
+    Newton step of the free-time search (:func:`planner.trajopt.via.search`) uses it; an
+    error in it changes the number of solves, not the times found (the gradient is exact).
+    Raises numpy's LinAlgError when K is singular. dZ*/ds is the tangent that predicts the
+    next solve's start in the search (Z* + dZ*/ds Δs).
+    """
+    s = np.asarray(s, dtype=float)
+    m = s.size
+    cost = ReducedCost(layout, stops, s)
+    H = cost.hessian(Y, free)
+    mask = np.asarray(free, dtype=bool)
+    in_x, K = kkt
+    VsZ = cost.gradient_jacobian(Y)[:, 1:, :].reshape(m, -1)[:, in_x]  # x = vec(Z), column-major
+    rhs = np.zeros((K.shape[0], m))
+    rhs[: VsZ.shape[1]] = -VsZ.T
+    dZ = np.linalg.solve(K, rhs)[: VsZ.shape[1]]
+    H += np.where(np.outer(mask, mask), VsZ @ dZ, 0.0)
+    tangent = np.zeros((in_x.size, m))
+    tangent[in_x] = np.where(mask[None, :], dZ, 0.0)
+    return (H + H.T) / 2.0, tangent
 
 
 def _active(low: np.ndarray, high: np.ndarray, multipliers) -> tuple[np.ndarray, np.ndarray]:

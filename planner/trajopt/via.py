@@ -39,10 +39,14 @@ motion with the via times s fixed is differentiable in s (envelope theorem, L = 
 
 with λ⁰, λ¹, λ² the multipliers of the via's rows on q(s_v), q'(s_v), q''(s_v) (the
 derivative of each row in s is the next derivative of the cubic), so every solve gives V
-and its exact gradient. The search (:func:`search`) runs BFGS on unconstrained variables
-that keep the order of the list and a gap of :data:`MIN_GAP` (softmax weights of the gaps
-between given times), and converges in a few solves (15–20 for 5 free via points;
-benchmarks/trajopt.md, "Via points", with Nelder–Mead over the same times for comparison).
+and its exact gradient. The search (:func:`search`) runs on unconstrained variables that
+keep the order of the list and a gap of :data:`MIN_GAP` (softmax weights of the gaps
+between given times): Newton's method where the solve also gives the Hessian of V in the
+times (the joint cost: :meth:`planner.trajopt.reduced.ReducedCost.hessian` through fixed
+configurations, :func:`planner.trajopt.reduced.time_hessian` through hand via points, the
+configurations' response included), else BFGS. 5 free via points take 5–6 solves with
+Newton's step against 15–20 with BFGS's (benchmarks/trajopt.md, "Via points", with
+Nelder–Mead over the same times for comparison).
 The time as a variable of one NLP was not chosen: it makes even the joint cost nonconvex
 (the times multiply the knot states) and breaks the uniform grid.
 """
@@ -75,6 +79,9 @@ MAX_VIAS = 32
 #: [rad, m, rad/s, rad/s²] How far beyond its tolerance a returned via may be: the solvers meet
 #: equality rows to ≲ 1e-9 (IPOPT's tolerance), far inside this; beyond it the solve is refused.
 VIA_SLACK = 1e-6
+
+#: Largest move of any time (normalized) of the first trial of a Newton step in :func:`search`.
+NEWTON_STEP = 0.1
 
 #: Smallest normalized gap (t_{v+1} − t_v) / T the free-time search keeps between successive
 #: via points, and between a free via point and the ends.
@@ -334,7 +341,7 @@ class _Gaps:
 
 
 def search(
-    evaluate: Callable[[np.ndarray], tuple[float, np.ndarray]],
+    evaluate: Callable[[np.ndarray], tuple],
     s0: np.ndarray,
     free: np.ndarray,
     *,
@@ -342,14 +349,20 @@ def search(
     xtol: float = 1e-10,
     max_evaluations: int = 200,
 ) -> tuple[np.ndarray, int]:
-    """Minimize V(s) over the free via times: BFGS on the gap variables of :class:`_Gaps`.
+    """Minimize V(s) over the free via times: Newton or BFGS on the gap variables of :class:`_Gaps`.
 
-    ``evaluate(s)`` returns (V, ∂V/∂s (m,)) at normalized times s (m,) and raises a
-    :class:`~planner.errors.SolverError` where no motion exists; ``s0`` the start (given
-    times at their values, free ones at least MIN_GAP from every neighbour), ``free`` (m,)
-    the mask of free times. A backtracking (Armijo) line search, its first trial moving no
-    time by more than ``step``; a failed solve counts as no decrease. Stops when the accepted
-    step moves every time by less than ``xtol`` (normalized). Returns (s, evaluations).
+    ``evaluate(s)`` returns (V, ∂V/∂s (m,)), or (V, ∂V/∂s, ∂²V/∂s² (m, m) or None), at
+    normalized times s (m,) and raises a :class:`~planner.errors.SolverError` where no motion
+    exists; ``s0`` the start (given times at their values, free ones at least MIN_GAP from
+    every neighbour), ``free`` (m,) the mask of free times. With a Hessian C_s whose image
+    C = Jᵀ C_s J in the gap variables z (J = ∂s/∂z; exact at a stationary point, where the
+    mapping's curvature term Σ ∂V/∂s_i ∇²s_i vanishes) is positive definite, the step is
+    Newton's −C⁻¹ ∇_z V, its first trial moving no time by more than :data:`NEWTON_STEP`;
+    otherwise BFGS's, its first trial (from the gradient) moving none by more than ``step``.
+    A backtracking (Armijo) line search; a failed solve counts as no decrease; near the optimum
+    a Newton step that halves the gradient and leaves V within 1e-10 of itself (the solves'
+    own error) is taken too. Stops when the step moves every time by less than ``xtol``
+    (normalized). Returns (s, evaluations).
 
     Raises
     ------
@@ -369,20 +382,37 @@ def search(
                 status="via_search",
                 solver="bfgs",
             )
-        V, g = evaluate(s)
-        return float(V), J.T @ np.asarray(g, dtype=float), s, J
+        out = evaluate(s)
+        g = J.T @ np.asarray(out[1], dtype=float)
+        curvature = None if len(out) < 3 or out[2] is None else J.T @ np.asarray(out[2], dtype=float) @ J
+        return float(out[0]), g, s, J, curvature
+
+    def newton_direction(g, curvature):
+        """−C⁻¹ g for a positive definite curvature C (Cholesky), else None."""
+        if curvature is None:
+            return None
+        try:
+            L = np.linalg.cholesky(curvature)
+        except np.linalg.LinAlgError:
+            return None
+        return -np.linalg.solve(L.T, np.linalg.solve(L, g))
 
     z = gaps.start()
-    V, g, s, J = value(z)
+    V, g, s, J, C = value(z)
     H = None  # inverse Hessian approximation in z
     while True:
-        d = -g if H is None else -H @ g
-        if g @ d >= 0:  # not a descent direction (a poor update): restart from the gradient
-            H, d = None, -g
+        d = newton_direction(g, C)
+        newton = d is not None
+        if not newton:
+            d = -g if H is None else -H @ g
+            if g @ d >= 0:  # not a descent direction (a poor update): restart from the gradient
+                H, d = None, -g
         move = float(np.max(np.abs(J @ d))) if d.size else 0.0
         if move <= xtol:
             return s, count[0]
-        alpha = min(1.0, step / move) if H is None else 1.0
+        alpha = min(1.0, step / move) if H is None and not newton else 1.0
+        if newton:
+            alpha = min(1.0, NEWTON_STEP / move)
         while True:
             if alpha * move <= xtol:
                 return s, count[0]
@@ -396,8 +426,18 @@ def search(
                 trial = None
             if trial is not None and trial[0] <= V + 1e-4 * alpha * (g @ d):
                 break
+            # near the optimum V changes less than its own error (the solves meet their rows
+            # to ~1e-12, times the multipliers): a Newton step that shrinks the gradient and
+            # leaves V within that error is taken
+            if (
+                newton
+                and trial is not None
+                and trial[0] <= V + 1e-10 * abs(V)
+                and np.linalg.norm(trial[1]) <= 0.5 * np.linalg.norm(g)
+            ):
+                break
             alpha *= 0.5
-        V_new, g_new, s_new, J_new = trial
+        V_new, g_new, s_new, J_new, C_new = trial
         dz, dg = alpha * d, g_new - g
         curvature = float(dz @ dg)
         if curvature > 1e-12 * float(np.linalg.norm(dz) * np.linalg.norm(dg)):
@@ -407,6 +447,6 @@ def search(
             E = np.eye(z.size) - rho * np.outer(dz, dg)
             H = E @ H @ E.T + rho * np.outer(dz, dz)
         done = float(np.max(np.abs(s_new - s))) <= xtol
-        z, V, g, s, J = z + dz, V_new, g_new, s_new, J_new
+        z, V, g, s, J, C = z + dz, V_new, g_new, s_new, J_new, C_new
         if done:
             return s, count[0]
