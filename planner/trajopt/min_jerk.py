@@ -377,6 +377,10 @@ def _solve_ipopt(
     else:
         x0 = resample_guess(layout, pb.seed) if pb.seed is not None else quintic_guess(layout, pb.q0, q_end)
     signature = tuple(v.signature() for v in pb.via)
+    if pb.via and all(v.t is not None for v in pb.via):  # given times: rows on their own intervals
+        signature = tuple(
+            (*sig, locate(float(si), layout.intervals)[0]) for sig, si in zip(signature, s, strict=True)
+        )
     rows = {"hull": False, "velocity": vel is not None and _guess_needs_rows(layout, x0, vel)}
     if previous and "rows" in previous:
         rows = dict(previous["rows"])

@@ -395,12 +395,19 @@ def _via_hand_function(arm, signature: tuple):
     return fn, hess, lo, hi
 
 
-def _via_states(Q, V, A, U, s, sel, h: float, N: int):
+def _via_states(Q, V, A, U, s, sel, h: float, N: int, interval: int | None = None):
     """Return q(s), q'(s), q''(s) (n,) of the cubic at normalized time s on the interval selected by sel.
 
     sel (N,) is the one-hot parameter of that interval; τ_k = s − k h for every k (only the
     selected term counts): linear in the knot variables (:func:`planner.trajopt.via.weights`).
+    With ``interval`` k fixed instead (given times), only that interval's variables enter
+    (sparse rows; sel is then not read).
     """
+    if interval is not None:
+        k = int(interval)
+        tau = s - h * k
+        q = Q[:, k] + V[:, k] * tau + A[:, k] * (tau**2 / 2) + U[:, k] * (tau**3 / 6)
+        return q, V[:, k] + A[:, k] * tau + U[:, k] * (tau**2 / 2), A[:, k] + U[:, k] * tau
     tau = s - h * np.arange(N)
     c1, c2, c3 = sel * tau, sel * tau**2 / 2, sel * tau**3 / 6
     Q0, V0, A0 = Q[:, :-1], V[:, :-1], A[:, :-1]
@@ -418,6 +425,13 @@ class HandNLP:
     :meth:`parameters`: a configuration q_v − tol ≤ q(s) ≤ q_v + tol (linear), a hand point
     z − q(s) = 0 with the hand rows on its own variable z (n, after the transcription's
     variables: its Hessian is one n × n block whatever s), a stop q'(s) = q''(s) = 0.
+
+    A signature may carry a fifth entry, the interval k of the via's time (given times): its
+    rows then involve that interval's knot variables only, instead of every interval's through
+    the one-hot parameter (which is then not read). Those sparse rows cut IPOPT's time per
+    iteration by ~30 % for the hand cost through 5 hand positions at 50 knots
+    (benchmarks/trajopt.md), at the price of one NLP per set of intervals; free times keep the
+    one NLP for every time.
     """
 
     def __init__(
@@ -490,11 +504,16 @@ class HandNLP:
         x = ca.veccat(Q, V, A, U, Z)
         G = ca.veccat(*g)
         options = dict(_IPOPT)
-        if self.vias:
+        if any(len(v) < 5 for v in self.vias):
             # a via row reaches every interval (its one-hot parameter picks one): quasi-dense
             # rows, which MUMPS's automatic ordering (AMF here) fills in to ~0.4 s per
             # iteration at 30 knots, 5 hand vias; QAMD orders them last (benchmarks/trajopt.md)
             options["ipopt.mumps_pivot_order"] = 6
+        elif self.vias:
+            # rows on their own interval: banded, AMF (2) ~10 % faster than QAMD or AMD there
+            # and than the automatic choice by ~30 % (measured for the hand cost, 5 hand
+            # positions at 50 knots)
+            options["ipopt.mumps_pivot_order"] = 2
         self.libraries: list[str] = []  # the compiled libraries the functions call
         if cost == "hand":
             interval_cost, interval_hess = _interval_functions(arm)
@@ -554,14 +573,15 @@ class HandNLP:
         for signature in self.vias:
             kind, stop = signature[0], signature[1]
             s, sel = p[offset], p[offset + 1 : offset + 1 + N]
-            q, qd, qdd = _via_states(Q, V, A, U, s, sel, h, N)
+            interval = signature[4] if len(signature) > 4 else None
+            q, qd, qdd = _via_states(Q, V, A, U, s, sel, h, N, interval)
             parts, tol_rows = [], []
             if kind == "q":
                 parts.append(("q", add(q, [-np.inf] * n, [np.inf] * n)))
             else:
                 z = Z[:, iz]
                 parts.append(("couple", add(z - q, [0.0] * n, [0.0] * n)))
-                fn, hess, lo, hi = _via_hand_function(arm, signature)
+                fn, hess, lo, hi = _via_hand_function(arm, signature[:4])
                 pv = p[offset + 1 + N : offset + 1 + N + _TARGET_SIZE[kind]]
                 low = [-np.inf if v is None else v for v in lo]
                 high = [np.inf if v is None else v for v in hi]
@@ -585,8 +605,10 @@ class HandNLP:
         """
         N = self.layout.intervals
         out: list = []
-        for v, si in zip(vias, s, strict=True):
+        for v, si, signature in zip(vias, s, self.vias, strict=True):
             k, _ = locate(float(si), N)
+            if len(signature) > 4 and signature[4] != k:
+                raise ValueError(f"a via time on interval {k}, the NLP's rows on interval {signature[4]}")
             sel = np.zeros(N)
             sel[k] = 1.0
             if v.kind == "pose":
