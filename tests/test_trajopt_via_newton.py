@@ -116,3 +116,24 @@ def test_search_with_an_indefinite_hessian_falls_back_to_bfgs():
     value = _convex(center, A)
     s, _ = search(lambda s: (*value(s)[:2], -np.eye(2)), np.array([0.2, 0.8]), np.ones(2, bool), xtol=1e-10)
     np.testing.assert_allclose(s, center, atol=1e-7)
+
+
+def test_a_model_hessian_starts_bfgs_and_keeps_the_minimizer():
+    """BFGS from a related cost's Hessian ends at the same minimizer in fewer solves.
+
+    The model: a tenth of the true Hessian plus a diagonal perturbation; the identity for comparison.
+    """
+    rng = np.random.default_rng(34)
+    center = np.array([0.15, 0.4, 0.55, 0.8])
+    B = rng.normal(size=(4, 4))
+    A = B @ B.T + np.eye(4)
+    value = _convex(center, A)
+    model = 0.1 * (A + 0.05 * np.trace(A) * np.diag(rng.uniform(0, 1, 4)))
+    s0, free = np.array([0.1, 0.3, 0.6, 0.9]), np.ones(4, dtype=bool)
+    plain, count_plain = search(lambda s: value(s)[:2], s0, free, xtol=1e-10)
+    started, count_started = search(lambda s: value(s)[:2], s0, free, xtol=1e-10, model=model)
+    for s in (plain, started):
+        np.testing.assert_allclose(s, center, atol=1e-7)
+    assert count_started < count_plain
+    bad, _ = search(lambda s: value(s)[:2], s0, free, xtol=1e-10, model=-np.eye(4))  # not used
+    np.testing.assert_allclose(bad, center, atol=1e-7)

@@ -521,6 +521,7 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     free = np.array([v.t is None for v in pb.via])
     seen: dict[bytes, tuple] = {}
     previous: dict = {}  # IPOPT: the guess, then each solve of the search warm-starts the next
+    model = None  # the joint-cost time Hessian at its optimum: the hand cost's search starts with it
     if pb.solver == "ipopt" and pb.seed is None:
         q_last = q_end if end is None else end
         configurations = _ik_configurations(pb)
@@ -533,6 +534,7 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
             start = np.column_stack([*configurations, q_last])
             with contextlib.suppress(_NotReduced, PlannerError):  # then the whole NLP
                 reduced = _solve_reduced(replace(pb, cost="joint"), kind, end, start, s0, free, info)
+                model = reduced[2].pop("time_hessian", None)
                 if pb.cost == "joint":
                     return reduced
                 guess = reduced[0], reduced[4]  # the hand cost starts from the joint-cost optimum
@@ -572,7 +574,7 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
             s0 = _rate_free_times(pb, end, hull)
     # IPOPT's solves (tol 1e-9) fix the times to ~1e-8 (normalized); the QP's to rounding
     xtol = 1e-8 if pb.solver == "ipopt" else 1e-10
-    s, solves = search(evaluate, s0, free, xtol=xtol) if free.any() else (s0, 1)
+    s, solves = search(evaluate, s0, free, xtol=xtol, model=model) if free.any() else (s0, 1)
     x, mult, record, f = solve_at(s)
     info.update(seen[np.asarray(s, dtype=float).tobytes()][1])
     spent = [out[2] for out, _ in seen.values()]
@@ -640,7 +642,7 @@ def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
 
     # the times to 1e-9 (normalized): the cost is stationary there, its error O(1e-18)
     s, solves = search(lambda s: reduced_at(s)[1:4], s0, free, xtol=1e-9) if free.any() else (s0, 1)
-    Z, f_reduced, _, _, _ = reduced_at(s)
+    Z, f_reduced, _, curvature, _ = reduced_at(s)
     if not all(arm.within_limits(z, tol=0.0) for z in Z.T):
         raise _NotReduced
     via = tuple(Via.joint(z, t=v.t, stop=v.stop) for z, v in zip(Z[:, :-1].T, pb.via, strict=True))
@@ -650,7 +652,7 @@ def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
     if record["kkt_joints"] != arm.n or abs(f - f_reduced) > 1e-9 * max(f, 1.0):
         raise _NotReduced
     spent = [out[4] for out in seen.values()]
-    record.update(solver="ipopt", status=spent[-1]["status"], build_time=build)
+    record.update(solver="ipopt", status=spent[-1]["status"], build_time=build, time_hessian=curvature)
     record["solve_time"] += sum(r["solve_time"] for r in spent)
     record["iterations"] = sum(r["iterations"] for r in spent)
     info["via_solves"] = solves

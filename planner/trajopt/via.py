@@ -348,6 +348,7 @@ def search(
     step: float = 0.05,
     xtol: float = 1e-10,
     max_evaluations: int = 200,
+    model=None,
 ) -> tuple[np.ndarray, int]:
     """Minimize V(s) over the free via times: Newton or BFGS on the gap variables of :class:`_Gaps`.
 
@@ -362,7 +363,9 @@ def search(
     A backtracking (Armijo) line search; a failed solve counts as no decrease; near the optimum
     a Newton step that halves the gradient and leaves V within 1e-10 of itself (the solves'
     own error) is taken too. Stops when the step moves every time by less than ``xtol``
-    (normalized). Returns (s, evaluations).
+    (normalized). ``model`` (m, m): the Hessian in s of a related cost (the hand cost's
+    search gets the joint cost's at its optimum) whose inverse, mapped to z and scaled to V
+    at the first update (Shanno), starts BFGS instead of the identity. Returns (s, evaluations).
 
     Raises
     ------
@@ -400,6 +403,11 @@ def search(
     z = gaps.start()
     V, g, s, J, C = value(z)
     H = None  # inverse Hessian approximation in z
+    rescale = False  # H is the model's inverse, to be scaled to V at the first update
+    if model is not None:
+        start = newton_direction(np.eye(z.size), J.T @ np.asarray(model, dtype=float) @ J)
+        if start is not None:
+            H, rescale = -start, True
     while True:
         d = newton_direction(g, C)
         newton = d is not None
@@ -410,7 +418,7 @@ def search(
         move = float(np.max(np.abs(J @ d))) if d.size else 0.0
         if move <= xtol:
             return s, count[0]
-        alpha = min(1.0, step / move) if H is None and not newton else 1.0
+        alpha = min(1.0, step / move) if (H is None or rescale) and not newton else 1.0
         if newton:
             alpha = min(1.0, NEWTON_STEP / move)
         while True:
@@ -443,6 +451,8 @@ def search(
         if curvature > 1e-12 * float(np.linalg.norm(dz) * np.linalg.norm(dg)):
             if H is None:
                 H = np.eye(z.size) * curvature / float(dg @ dg)
+            elif rescale:  # Shanno's scaling of the model's inverse Hessian to this V
+                H, rescale = H * curvature / float(dg @ H @ dg), False
             rho = 1.0 / curvature
             E = np.eye(z.size) - rho * np.outer(dz, dg)
             H = E @ H @ E.T + rho * np.outer(dz, dz)
