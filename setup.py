@@ -19,7 +19,8 @@ import hashlib
 
 from setuptools import Extension, setup
 
-# Each kernel with its optimization level (the one its loader compiles with at first use).
+# Each kernel with its compiler flags (the ones its loader compiles with at first use), as one
+# string that is split on white space like the loader's.
 KERNELS = {
     "planner/ik/armar/theta1_search.c": "-O2",
     "planner/ik/panda/q7_search.c": "-O2",
@@ -30,7 +31,7 @@ KERNELS = {
 }
 
 
-def kernel(source: str, level: str) -> Extension:
+def kernel(source: str, flags: str) -> Extension:
     folder, file = source.rsplit("/", 1)
     name = file[: -len(".c")]
     with open(source, "rb") as fh:
@@ -38,7 +39,7 @@ def kernel(source: str, level: str) -> Extension:
     return Extension(
         f"{folder.replace('/', '.')}._{name}",
         sources=[source, "planner/_build_hash.c"],
-        extra_compile_args=[level, "-fno-math-errno"],
+        extra_compile_args=[*flags.split(), "-fno-math-errno"],
         define_macros=[
             ("PLANNER_SOURCE_SHA256", f'"{digest}"'),
             ("PLANNER_HASH_FUNCTION", f"{name}_source_sha256"),
@@ -47,4 +48,4 @@ def kernel(source: str, level: str) -> Extension:
     )
 
 
-setup(ext_modules=[kernel(source, level) for source, level in KERNELS.items()])
+setup(ext_modules=[kernel(source, flags) for source, flags in KERNELS.items()])
