@@ -586,6 +586,12 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     return x, mult, record, f, s
 
 
+#: [rad] The largest change of a via configuration the tangent dZ*/ds may predict for the next
+#: solve of a time search (:func:`_solve_reduced`); a larger one (a near-singular KKT matrix)
+#: starts from the last solve's. The benchmark's searches predict at most 0.28 rad (first step).
+_MAX_PREDICTION = 1.0
+
+
 class _NotReduced(Exception):
     """The reduced problem does not give the optimum here (a bound binds, or A is degenerate)."""
 
@@ -619,8 +625,10 @@ def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
                 raise _NotReduced
             Z0 = state["Z"]
             if state["tangent"] is not None:
-                x0 = Z0.ravel(order="F") + state["tangent"] @ (np.asarray(s) - state["s"])
-                Z0 = x0.reshape(Z0.shape[1], Z0.shape[0]).T
+                step = state["tangent"] @ (np.asarray(s) - state["s"])
+                # the first-order prediction, within its linear range (else the last Z)
+                if np.all(np.isfinite(step)) and np.max(np.abs(step), initial=0.0) <= _MAX_PREDICTION:
+                    Z0 = (Z0.ravel(order="F") + step).reshape(Z0.shape[1], Z0.shape[0]).T
             Z, lam, rec = nlp.solve(
                 reduced.M,
                 pb.q0,
