@@ -61,3 +61,36 @@ def test_a_time_off_the_rows_interval_is_refused(arm):
     nlp, _ = hand_nlp(arm, pb.layout, "hand", "q", vias=((*via[0].signature(), k),))
     with pytest.raises(ValueError, match="interval"):
         nlp.via_parameters(via, [(k + 1.5) / pb.layout.intervals])
+
+
+def test_varying_given_times_build_at_most_two_nlps(tmp_path, monkeypatch):
+    """Rows on their interval while the times repeat; once they vary, the one-hot NLP for all.
+
+    A fresh arm (its own process cache) and cache folder: the first set of intervals builds
+    its NLP, the same set again reuses it, a second set builds the one-hot NLP, and every
+    later set uses that one (the folder keeps them across processes, as the process cache).
+    """
+    import planner as pl
+    from planner.trajopt.nlp import _CACHE, via_layout
+    from planner.trajopt.transcription import Layout
+
+    monkeypatch.setenv("PLANNER_CACHE_DIR", str(tmp_path))
+    arm = pl.robots.armar7()
+    layout = Layout(arm.n, 10)
+    plain = (("position", False, True, True),)
+
+    def choose(k):
+        vias, _ = via_layout(
+            arm, layout, "joint", "q", hull=False, velocity=False, plain=plain, located=((*plain[0], k),)
+        )
+        hand_nlp(arm, layout, "joint", "q", vias=vias)
+        return vias
+
+    assert choose(3) == ((*plain[0], 3),)
+    assert choose(3) == ((*plain[0], 3),)
+    assert choose(5) == plain
+    assert choose(7) == plain
+    assert len(_CACHE[arm]) == 2
+    # a later process (an empty process cache) finds both in the folder
+    _CACHE.pop(arm)
+    assert choose(3) == ((*plain[0], 3),) and choose(6) == plain and len(_CACHE[arm]) == 2

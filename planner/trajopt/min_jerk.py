@@ -47,7 +47,7 @@ from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, Planne
 from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
-from planner.trajopt.nlp import HandNLP, hand_nlp, interval_excess, velocity_excess
+from planner.trajopt.nlp import HandNLP, hand_nlp, interval_excess, velocity_excess, via_layout
 from planner.trajopt.qp import qp_solvers, solve_joint_qp
 from planner.trajopt.reduced import ReducedCost, reduced_nlp, time_hessian
 from planner.trajopt.transcription import (
@@ -377,14 +377,17 @@ def _solve_ipopt(
     else:
         x0 = resample_guess(layout, pb.seed) if pb.seed is not None else quintic_guess(layout, pb.q0, q_end)
     signature = tuple(v.signature() for v in pb.via)
-    if pb.via and all(v.t is not None for v in pb.via):  # given times: rows on their own intervals
-        signature = tuple(
-            (*sig, locate(float(si), layout.intervals)[0]) for sig, si in zip(signature, s, strict=True)
-        )
     rows = {"hull": False, "velocity": vel is not None and _guess_needs_rows(layout, x0, vel)}
     if previous and "rows" in previous:
         rows = dict(previous["rows"])
+    loading = 0.0
+    if pb.via and all(v.t is not None for v in pb.via):  # given times: rows on their own intervals
+        located = tuple(
+            (*sig, locate(float(si), layout.intervals)[0]) for sig, si in zip(signature, s, strict=True)
+        )
+        signature, loading = via_layout(arm, layout, pb.cost, kind, **rows, plain=signature, located=located)
     nlp, build = hand_nlp(arm, layout, pb.cost, kind, **rows, vias=signature)
+    build += loading
     p = nlp.parameters(pb.joint_weight, None if kind == "q" else pb.target)
     warm = _seed_multipliers(pb.seed, layout, nlp, pb.cost, kind) if not pb.via else None
     via_rows = None

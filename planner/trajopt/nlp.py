@@ -78,7 +78,7 @@ from planner.errors import InfeasibleProblem, NotConverged
 from planner.trajopt.transcription import Layout, cubic_range, quadratic_range
 from planner.trajopt.via import locate, weights
 
-__all__ = ["HandNLP", "hand_nlp", "interval_excess", "nlp_key", "velocity_excess"]
+__all__ = ["HandNLP", "hand_nlp", "interval_excess", "nlp_key", "velocity_excess", "via_layout"]
 
 _IPOPT = {
     "print_time": False,
@@ -431,7 +431,7 @@ class HandNLP:
     the one-hot parameter (which is then not read). Those sparse rows cut IPOPT's time per
     iteration by ~30 % for the hand cost through 5 hand positions at 50 knots
     (benchmarks/trajopt.md), at the price of one NLP per set of intervals; free times keep the
-    one NLP for every time.
+    one NLP for every time, and so do given times that vary between calls (:func:`via_layout`).
     """
 
     def __init__(
@@ -1029,18 +1029,60 @@ def hand_nlp(
     if key in per_arm:
         return per_arm[key], 0.0
     start = time.perf_counter()
-    folder = cache_dir()
-    usable = cache_problem(folder) is None
-    nlp = None
-    if usable:
-        digest, derivatives = nlp_key(arm, layout, cost, terminal, hull=hull, velocity=velocity, vias=vias)
-        nlp = _load(folder, digest, layout, cost, terminal)
+    nlp = _available(arm, layout, cost, terminal, hull, velocity, vias)
     if nlp is None:
         nlp = HandNLP(arm, layout, cost, terminal, hull=hull, velocity=velocity, vias=vias)
-        if usable and nlp.derivatives == derivatives:
-            _store(folder, digest, nlp)
-    per_arm[key] = nlp
+        folder = cache_dir()
+        if cache_problem(folder) is None:
+            digest, derivatives = nlp_key(
+                arm, layout, cost, terminal, hull=hull, velocity=velocity, vias=vias
+            )
+            if nlp.derivatives == derivatives:
+                _store(folder, digest, nlp)
+        per_arm[key] = nlp
     return nlp, time.perf_counter() - start
+
+
+def _available(arm, layout: Layout, cost: str, terminal: str, hull: bool, velocity: bool, vias: tuple):
+    """Return the NLP from this process's cache or the cache folder (loaded into the first), else None."""
+    per_arm = _CACHE.setdefault(arm, {})
+    key = (layout.knots, cost, terminal, hull, velocity, vias)
+    if key in per_arm:
+        return per_arm[key]
+    folder = cache_dir()
+    if cache_problem(folder) is not None:
+        return None
+    digest, _ = nlp_key(arm, layout, cost, terminal, hull=hull, velocity=velocity, vias=vias)
+    nlp = _load(folder, digest, layout, cost, terminal)
+    if nlp is not None:
+        per_arm[key] = nlp
+    return nlp
+
+
+def via_layout(arm, layout: Layout, cost: str, terminal: str, *, hull: bool, velocity: bool, plain, located):
+    """Return the via signatures to build the NLP of given via times with: ``located`` or ``plain``.
+
+    ``located``: each signature with its interval (rows on their own interval, faster to solve:
+    :class:`HandNLP`), ``plain``: without (the one-hot rows of one NLP for every time). So that
+    a time that varies between calls does not build an NLP per set of intervals: ``located``
+    when its NLP is in this process or the cache folder, else ``plain`` when that one is, else
+    ``located`` unless this process already holds NLPs of the same rows on other intervals
+    (then ``plain``, built once for every later time). Returns (signatures, time [s] spent
+    loading an NLP from the cache folder here).
+    """
+    start = time.perf_counter()
+    plain, located = tuple(tuple(v) for v in plain), tuple(tuple(v) for v in located)
+    for vias in (located, plain):
+        if _available(arm, layout, cost, terminal, hull, velocity, vias) is not None:
+            return vias, time.perf_counter() - start
+    others = [
+        key
+        for key in _CACHE.get(arm, {})
+        if key[:5] == (layout.knots, cost, terminal, hull, velocity)
+        and tuple(v[:4] for v in key[5]) == plain
+        and key[5] != plain
+    ]
+    return (plain if others else located), time.perf_counter() - start
 
 
 def interval_excess(layout: Layout, x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
