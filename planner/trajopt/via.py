@@ -414,7 +414,7 @@ def search(
         if not newton:
             d = -g if H is None else -H @ g
             if g @ d >= 0:  # not a descent direction (a poor update): restart from the gradient
-                H, d = None, -g
+                H, d, rescale = None, -g, False
         move = float(np.max(np.abs(J @ d))) if d.size else 0.0
         if move <= xtol:
             return s, count[0]
