@@ -33,8 +33,8 @@ is the envelope gradient of the free-time search, and its Hessian
 (∂²V/∂s² in closed form, :meth:`ReducedCost.hessian`; dZ*/ds from the KKT system of the small
 NLP on its active set, :meth:`ReducedNLP.kkt_matrix`) its Newton step
 (:func:`planner.trajopt.via.search`: 5–6 solves for 5 free via points instead of 15–20);
-dZ*/ds also predicts the next solve's start, Z* + dZ*/ds Δs. Passing Z to the joint QP as configuration
-via points gives the transcription's variables; when every joint of that QP is on its KKT fast
+dZ*/ds also predicts the next solve's start, Z* + dZ*/ds Δs. Passing Z to the joint QP as
+configuration via points gives the transcription's variables; when every joint of that QP is on its KKT fast
 path (no inequality row binds: :func:`planner.trajopt.qp.solve_joint_qp`), the pair is a KKT
 point of the whole transcription NLP (the QP's conditions in x, the small NLP's in Z), which
 :func:`planner.trajopt.min_jerk` then returns; otherwise it solves the whole NLP.
@@ -146,7 +146,7 @@ class ReducedCost:
         point k: the next derivative of the cubic) and Ä_k (the one after):
 
             ∂W/∂s_k = −G⁻¹ (Ȧ_k U + A Ȧ_kᵀ W),   ∂U/∂s_k = Ȧ_kᵀ W + Aᵀ ∂W/∂s_k,
-            ∂²V/∂s_i∂s_k = −2 h_s ⟨∂W/∂s_k, Ȧ_i U⟩ + ⟨W, Ȧ_i ∂U/∂s_k⟩ + δ_ik ⟨W, Ä_i U⟩
+            ∂²V/∂s_i∂s_k = −2 h_s (⟨∂W/∂s_k, Ȧ_i U⟩ + ⟨W, Ȧ_i ∂U/∂s_k⟩ + δ_ik ⟨W, Ä_i U⟩)
 
         (⟨·,·⟩ the sum of the elementwise product), the derivative of :meth:`gradient`'s
         −2 h_s ⟨W, Ȧ_i U⟩. ``free`` (m,) the mask of free times: the other rows and columns are 0.
@@ -506,13 +506,14 @@ def time_hessian(layout: Layout, stops, s, Y: np.ndarray, kkt, free) -> tuple[np
 
         d²V*/ds² = ∂²V/∂s² + ∂²V/∂s∂Z dZ*/ds,    K [dZ*/ds; dλ/ds] = [−∂²V/∂Z∂s; 0]
 
-    with ∂²V/∂s² of :meth:`ReducedCost.hessian`, ∂²V/∂s∂Z of :meth:`ReducedCost.gradient_jacobian`, and
-    K = (free, KKT matrix) of :meth:`ReducedNLP.kkt_matrix` at the solve. ``Y`` (m + 2, n) = [q0, Z*ᵀ],
-    ``free`` (m,) the mask of free times: the rows and columns of the others are 0. The
-    Newton step of the free-time search (:func:`planner.trajopt.via.search`) uses it; an
-    error in it changes the number of solves, not the times found (the gradient is exact).
-    Raises numpy's LinAlgError when K is singular. dZ*/ds is the tangent that predicts the
-    next solve's start in the search (Z* + dZ*/ds Δs).
+    with ∂²V/∂s² of :meth:`ReducedCost.hessian`, ∂²V/∂s∂Z of
+    :meth:`ReducedCost.gradient_jacobian`, and K = (free, KKT matrix) of
+    :meth:`ReducedNLP.kkt_matrix` at the solve. ``Y`` (m + 2, n) = [q0, Z*ᵀ], ``free`` (m,)
+    the mask of free times: the rows and columns of the others are 0. The Newton step of the
+    free-time search (:func:`planner.trajopt.via.search`) uses it; an error in it changes the
+    number of solves, not the times found (the gradient is exact). Raises numpy's LinAlgError
+    when K is singular. dZ*/ds is the tangent that predicts the next solve's start in the
+    search (Z* + dZ*/ds Δs).
     """
     s = np.asarray(s, dtype=float)
     m = s.size
