@@ -405,19 +405,22 @@ def main() -> None:
         "gᵀ J_c by at most 4.4e-16 on 1,200 random configurations of 4 scenarios, the tests allow "
         "1e-13). d and the minimizer index are bit for bit as before. Instruction counts "
         "(callgrind, the compiled call only, 1000 random configurations, unclipped with J): "
-        "bookshelf_thin 337 to THIN thousand per call, table_pick 221 to 188 thousand. Tried and "
+        "bookshelf_thin 337 to 279 thousand per call, table_pick 221 to 188 thousand. Tried and "
         "not kept: the same loop left to GCC's vectorizer (311 thousand on bookshelf_thin: its "
         "least/argmin state went through memory, 26 instructions per sphere-object bound), and a "
         "second SSE2 pass with the supporting plane at the evaluated sphere's centre instead of "
-        "the rescan (314 thousand).",
-        "- Where the unclipped time goes now (bookshelf_thin, THIN thousand instructions per call): "
-        "the sphere-object bounds about 50 (2,688 bounds, 18 instructions per pair of objects and "
-        "sphere with the argmin blend), the rescan of objects with a second candidate about 10 (the "
-        "bound at the ball centre is loose at a box's edges and corners, so most objects have one), "
-        "the 21 self pairs about 30 (1,400 per pair: the separable bound and whole rows of square "
-        "roots), the Jacobian rows about 45, the 3 × 3 rotations of centres and normals about 30, "
-        "φ at the ball centres and at the candidates about 35. 20 µs there needs about 130 "
-        "thousand: every one of these halved, not one of them removed.",
+        "the rescan (314 thousand). Its benchmark run (load 4.2, five sessions on two cores) is "
+        "within the noise of the quiet run before it (code it did not change, in_collision and the "
+        "batch, moved by 5 to 18 %): the instruction counts are the comparison.",
+        "- Where the unclipped time goes now (bookshelf_thin, 279 thousand instructions per call; "
+        "callgrind's line attribution, approximate): the sphere-object bounds and their count about "
+        "60 (2,688 bounds), the rescan of objects with a second candidate about 9 (the plane at the "
+        "ball centre is loose near a box's edges and corners, so many objects have one), the 21 "
+        "self pairs about 30 (the separable bound, then whole rows of square roots), the Jacobian "
+        "rows about 45 (61 before the screw form: the same runs without J), the 3 × 3 rotations of "
+        "centres and normals about 30, φ at the ball centres and at the candidates about 30, the "
+        "per-object bookkeeping and the kinematics the rest. 20 µs there needs about 130 thousand: "
+        "each of these halved, not one removed.",
         "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
         f"{load_after[0]:.2f} after.",
