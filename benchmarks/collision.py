@@ -411,7 +411,7 @@ def main() -> None:
         "second SSE2 pass with the supporting plane at the evaluated sphere's centre instead of "
         "the rescan (314 thousand). Its benchmark run (load 4.2, five sessions on two cores) is "
         "within the noise of the quiet run before it (code it did not change, in_collision and the "
-        "batch, moved by 5 to 18 %): the instruction counts are the comparison.",
+        "batch, moved by 1 to 90 %): the instruction counts are the comparison.",
         "- Where the unclipped time goes now (bookshelf_thin, 279 thousand instructions per call; "
         "callgrind's line attribution, approximate): the sphere-object bounds and their count about "
         "60 (2,688 bounds), the rescan of objects with a second candidate about 9 (the plane at the "
