@@ -31,7 +31,8 @@ from test_collision_distance import (
     with_proxy,
 )
 
-from planner.collision import Body, Scene, SceneObject, Shape, SphereProxy, distance
+import planner as pl
+from planner.collision import ArmGeometry, Body, Scene, SceneObject, Shape, SphereProxy, distance
 from planner.collision.model import CollisionModel
 from planner.errors import InvalidInput
 
@@ -142,6 +143,44 @@ def test_signed_distances_on_random_scenes(seed):
     cm = CollisionModel(arm, Scene(objects))
     _check_minima(cm, configurations(arm, 8, seed % 1000))
     _check_minima(cm, _motion(arm, 8, seed % 1000, step=0.05))
+
+
+def _prismatic_chain_arm(bodies, proxy) -> pl.robots.Arm:
+    """A chain z-revolute, x-prismatic (±0.3 m), y-revolute, 0.3 m apart, with the given bodies."""
+    model = pin.Model()
+    parent = 0
+    for name, joint in (("j1", pin.JointModelRZ()), ("j2", pin.JointModelPX()), ("j3", pin.JointModelRY())):
+        offset = np.array([0.0, 0.0, 0.1 if parent == 0 else 0.3])
+        parent = model.addJoint(parent, joint, pin.SE3(np.eye(3), offset), name)
+        model.appendBodyToJoint(parent, pin.Inertia(1.0, np.zeros(3), np.eye(3)), pin.SE3.Identity())
+    model.lowerPositionLimit = np.array([-np.pi, -0.3, -np.pi])
+    model.upperPositionLimit = np.array([np.pi, 0.3, np.pi])
+    model.addFrame(
+        pin.Frame("hand", parent, 0, pin.SE3(np.eye(3), np.array([0, 0, 0.2])), pin.FrameType.OP_FRAME)
+    )
+    return pl.robots.Arm(
+        model, "hand", name="slider", geometry=ArmGeometry(tuple(bodies), frozenset(), proxy)
+    )
+
+
+def test_signed_distances_with_a_prismatic_joint():
+    """The row of a prismatic joint (gᵀ u_j, the screw (0, u_j)) against proxy_distances' gᵀ J_c."""
+    rng = np.random.default_rng(12)
+    bodies = [Body(f"b{j}", j, (Shape.sphere(0.05),)) for j in (1, 2, 3)]
+    body = np.repeat(np.arange(3), 3)
+    proxy = SphereProxy(body, rng.uniform(-0.15, 0.15, (9, 3)), rng.uniform(0.01, 0.08, 9), np.zeros(9))
+    arm = _prismatic_chain_arm(bodies, proxy)
+    assert [j.revolute for j in arm.joints] == [True, False, True]
+    objects = [
+        SceneObject(
+            f"o{k}", (Shape.box(0.1, 0.2, 0.3, pose=_offset(_random_pose(rng), [0.4 * k - 0.4, 0.3, 0.5])),)
+        )
+        for k in range(3)
+    ]
+    cm = CollisionModel(arm, Scene(objects))
+    _check_minima(cm, configurations(arm, 12, 13))
+    _check_minima(cm, _motion(arm, 8, 14, step=0.05))
+    assert np.any(cm.signed_distances(configurations(arm, 1, 15)[0])[1][:, 1] != 0.0)  # the slider's column
 
 
 def test_compiled_signed_distances_equal_the_numpy_reference():
