@@ -197,8 +197,20 @@ def _fail(name: str, expected: str, value):
     raise InvalidInput(f"{name}: expected {expected}, got {show(value)}")
 
 
+def _unwrapped(value):
+    """Return a 0-d plain ndarray (or memmap) of a real dtype as its NumPy scalar, else ``value``.
+
+    ``np.asarray(0.3)``, a reduction's 0-d result or a read-only / big-endian 0-d array
+    is the number it holds; a 0-d masked array or a subclass is not unwrapped (refused).
+    """
+    if type(value) in (np.ndarray, np.memmap) and value.ndim == 0 and value.dtype.kind in "iuf":
+        return value[()]
+    return value
+
+
 def _real(value, name: str, expected: str) -> float:
     """``value`` as a finite float (bool, strings and integers beyond float range refused)."""
+    value = _unwrapped(value)
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         _fail(name, expected, value)
     try:
@@ -247,6 +259,7 @@ def check_positive(value, name: str, *, min: float | None = None, max: float | N
 def check_count(value, name: str, *, min: int = 1, cap: int) -> int:
     """Check an integer ``min ≤ value ≤ cap`` (a count of steps, knots, samples, ...)."""
     expected = f"an integer ≥ {min} and ≤ {cap}"
+    value = _unwrapped(value)
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
         _fail(name, expected, value)
     k = int(value)

@@ -318,3 +318,89 @@ def test_a_damaged_npz_is_an_invalid_input(tmp_path, kind, edits, method, flag, 
             assert str(path) in str(exc)
             return
     assert len(traj) == 11 and np.all(np.isfinite(traj.q))
+
+
+# -- memory layouts and 0-d arrays: the same entries, the same answer -------------------------------
+def layouts(v: np.ndarray) -> dict:
+    """``v`` (float64) in other layouts of the same entries: Fortran order, strided, big-endian, read-only."""
+    strided = np.empty(v.shape + (2,))
+    strided[..., 0] = v
+    frozen = v.copy()
+    frozen.setflags(write=False)
+    out = {"strided": strided[..., 0], "big-endian": v.astype(">f8"), "read-only": frozen}
+    if v.ndim:  # (np.asfortranarray makes a 0-d array 1-d)
+        out["fortran"] = np.asfortranarray(v)
+    return out
+
+
+@settings(max_examples=120, deadline=None)
+@given(value=_arrays, check=st.sampled_from(sorted(CHECKS)))
+def test_a_layout_gets_the_answer_of_its_plain_array(value, check):
+    """Non-contiguous, big-endian or read-only arrays: the plain array's answer, or its refusal."""
+    fn = CHECKS[check]
+    with np.errstate(over="raise", invalid="raise", divide="raise"):
+        truth, refusal = outcome(fn, value)
+        for kind, other in layouts(np.asarray(value, dtype=float)).items():
+            got, why = outcome(fn, other)
+            if refusal is not None:
+                assert why is not None and why[0] is refusal[0], (kind, why, refusal)
+                continue
+            assert why is None, (kind, why)
+            np.testing.assert_array_equal(got, truth)
+            assert not np.shares_memory(got, other), kind
+
+
+_SCALAR_CHECKS = {
+    "check_number": lambda v: c.check_number(v, "x"),
+    "check_positive": lambda v: c.check_positive(v, "x", max=1e300),
+    "check_count": lambda v: c.check_count(v, "n", min=0, cap=10**6),
+}
+
+
+@settings(max_examples=120, deadline=None)
+@given(
+    x=st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(EXTREMES), st.integers(-5, 10**7)
+    ),
+    dtype=st.sampled_from(["f8", ">f8", "f4", "i8", ">i4", "u2"]),
+    check=st.sampled_from(sorted(_SCALAR_CHECKS)),
+)
+def test_a_0d_array_is_the_number_it_holds(x, dtype, check):
+    """``np.asarray(x)`` (any real dtype, read-only or not) gets the answer of the scalar it holds.
+
+    The truth is the same check on that NumPy scalar; a 0-d masked array and a 0-d bool array
+    are refused, as a masked entry and a bool are.
+    """
+    fn = _SCALAR_CHECKS[check]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a cast that overflows the dtype: whatever it holds is the truth
+        try:
+            a = np.asarray(x).astype(dtype)
+        except (OverflowError, ValueError):
+            return
+    truth, refusal = outcome(fn, a[()])
+    for value in (a, a.copy()):
+        value.setflags(write=False)
+        got, why = outcome(fn, value)
+        assert (why is None) == (refusal is None) and (why is None or why[0] is refusal[0]), (why, refusal)
+        assert why is not None or got == truth
+        if why is not None and np.isfinite(a[()]):  # a finite input is never echoed as inf
+            assert not INF.search(why[1]) and not re.search(r"\d{20}", why[1]), why[1]
+    for refused in (np.ma.masked_array(a, mask=True), np.asarray(bool(x))):
+        with pytest.raises(pl.InvalidInput):
+            fn(refused)
+
+
+def test_the_closed_forms_take_a_0d_redundancy_parameter(armar):
+    """``solve(T, np.float64(t))`` and ``solve(T, np.asarray(t))``: the same rows."""
+    arm, ik = armar
+    q = np.array([0.3, -0.4, 0.2, 0.5, 1.2, 0.1, -0.2])
+    q = np.clip(q, arm.lower + 0.05, arm.upper - 0.05)
+    T = arm.fk(q)
+    srs = pl.ik.SrsIK(pl.robots.iiwa14())
+    Ts = srs.arm.fk(np.array([0.3, 0.5, -0.2, -0.9, 0.4, 0.7, 0.1]))
+    for solver, pose, t in ((ik, T, float(q[0])), (srs, Ts, 0.25)):
+        plain = solver.solve(pose, t)
+        assert len(plain)
+        for other in (np.asarray(t), np.asarray(t).astype(">f8")):
+            np.testing.assert_array_equal(solver.solve(pose, other), plain)
