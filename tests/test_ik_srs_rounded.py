@@ -276,3 +276,79 @@ def test_solve_numeric_passes_on_only_a_proved_unreachable(rounded, monkeypatch,
     far[:3, 3] *= 3.0  # out of reach: the search finds nothing, and the closed form's verdict stands
     with pytest.raises(Unreachable):
         solve_numeric(arm, far, q)
+
+
+@st.composite
+def stretched_and_aligned(draw):
+    """(digits, q fractions, q2, q4, q6, q_ref fractions): θ2, θ6 at or within 1e-7 of 0, θ4 within 1e-6.
+
+    The four odd axes then lie on one line to 1e-6: the pose fixes only θ1 + θ3 + θ5 + θ7.
+    """
+    digits = draw(st.sampled_from([None, 13, 11]))
+    u = draw(st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7))
+
+    def small(lo: float, hi: float) -> float:
+        if draw(st.booleans()):
+            return 0.0
+        return draw(st.sampled_from([-1.0, 1.0])) * 10.0 ** -draw(st.floats(lo, hi))
+
+    ref = draw(st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7))
+    return digits, u, small(7.0, 12.0), small(6.0, 12.0) or 1e-7, small(7.0, 12.0), ref
+
+
+@settings(derandomize=True, deadline=None, max_examples=8)
+@given(stretched_and_aligned())
+def test_stretched_and_aligned_poses_get_a_verified_nearest(rounded, case):
+    """θ2, θ6 = 0 (or within 1e-7) with the elbow stretched to 1e-6: a verified answer, never SolverError.
+
+    Such a pose raised SolverError ("the closed-form answer fails its check") for most q_ref:
+    every ψ candidate missed it by 1e-9 … 1e-7. The answer reproduces the pose, is within the
+    limits and is no farther from q_ref than the configuration the pose came from (a known
+    solution), up to how far the answer's own pose error lets it move (:func:`slack`).
+    """
+    digits, u, q2, q4, q6, ref = case
+    arm, ik = rounded(digits)
+    q = arm.lower + np.array(u) * (arm.upper - arm.lower)
+    q[[1, 3, 5]] = q2, q4, q6
+    T = arm.fk(q)
+    q_ref = arm.lower + np.array(ref) * (arm.upper - arm.lower)
+    qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
+
+
+@pytest.mark.xfail(
+    strict=True, reason="the nearest of a stretched, aligned pose is not always the global one"
+)
+def test_stretched_and_aligned_nearest_is_global_known_miss(rounded):
+    """A held-out pose (θ2 = θ6 = 0, θ4 = 1.7e-7) where nearest returns a solution 3.90 from q_ref.
+
+    The pose came from a configuration 2.34 from q_ref: the chain family's seeds and the
+    ψ candidates both settle farther (the remaining defect of issue 18's SRS family).
+    """
+    arm, ik = rounded(None)
+    q = np.array(
+        [
+            -2.0038446611421388,
+            0.0,
+            -2.4295024219886185,
+            1.7421783338739196e-07,
+            1.1007849308476176,
+            0.0,
+            1.255623597085611,
+        ]
+    )
+    q_ref = np.array(
+        [
+            -2.7285962768981573,
+            -0.6524865461075231,
+            -2.6249671648395307,
+            1.06516214759147,
+            0.9712175682847581,
+            1.4920758116162736,
+            2.315851473658366,
+        ]
+    )
+    T = arm.fk(q)
+    qn = ik.nearest(T, q_ref)
+    assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9

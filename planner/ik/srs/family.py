@@ -15,17 +15,31 @@ is within a few orders of the rounding (1e-12 … 1e-6). The member built here d
 joint space is then a solution to O(ε) only; the caller polishes it by Newton on the arm's
 own forward kinematics and keeps it only when it reproduces the pose and is within the
 limits (:meth:`planner.ik.srs.SrsIK.nearest`).
+
+Where the elbow is also stretched (θ4 at a value δ4 that puts axes 3 and 5 on one line) and
+both triples are aligned, the four odd axes 1, 3, 5, 7 lie on one line and commute:
+
+    T = R_line(Σ_j σ_j θ_j) T*,   j ∈ {1, 3, 5, 7},
+
+T* the pose at θ* (the odd angles 0), σ_j = ±1 the direction of axis j along the line. The
+pose then fixes only s = Σ σ_j θ_j (mod 2π): a family of dimension three, which no pair
+family spans. Its member nearest r within the box is the weighted projection onto the
+hyperplane, θ_j = clip(r_j + λ σ_j / w_j) with λ the root of the monotone Σ σ_j θ_j(λ) = s
+(:func:`chain_members`).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
+from planner.ik.srs.arm_angle import rotation
 from planner.ik.srs.search import FAMILY_GAP, extremes, family_member
 
-__all__ = ["ALIGNED_SIN", "members"]
+__all__ = ["ALIGNED_SIN", "Chain", "chain_members", "chains", "members"]
 
 #: |sin(θ_mid − φ)| at or below this: the triple is taken as aligned (1 − |cos| ≤ FAMILY_GAP)
 ALIGNED_SIN = math.sqrt(2.0 * FAMILY_GAP)
@@ -132,3 +146,127 @@ def _projected(form, q, lower, upper, ref, w) -> np.ndarray | None:
 def _into(v: float, lo: float, hi: float) -> float:
     """Return the 2π shift of angle v nearest the interval [lo, hi], clipped into it [rad]."""
     return float(_boxed(np.array([v]), np.array([lo]), np.array([hi]))[0])
+
+
+_ODD = np.array([0, 2, 4, 6])  # the joints of the four axes that a stretched, aligned pose puts on one line
+_LINE_TOL = 1e-6  # rad and m: axes 1, 3, 5, 7 at θ* this near one line make a chain
+_CHAIN_SEED = 1e-2  # m and rad: a chain member is polished only when it misses the pose by less
+
+
+@dataclass(frozen=True)
+class Chain:
+    """A configuration θ* at which axes 1, 3, 5, 7 lie on one line (module docstring).
+
+    Attributes
+    ----------
+    q : ndarray (7,)
+        θ*: θ2, θ4, θ6 at their aligned and stretched values, the odd angles 0 [rad].
+    pose : ndarray (4, 4)
+        T* = T(θ*), the hand pose at θ* [m].
+    axis, point : ndarray (3,)
+        The line's unit direction (axis 1's) and a point on it [m].
+    signs : ndarray (4,)
+        σ_j = ±1: axis j (1, 3, 5, 7) along ``axis`` or against it.
+    """
+
+    q: np.ndarray
+    pose: np.ndarray
+    axis: np.ndarray
+    point: np.ndarray
+    signs: np.ndarray
+
+
+def chains(arm, form, lower, upper) -> list[Chain]:
+    """Return the in-limit configurations θ* that put axes 1, 3, 5, 7 on one line.
+
+    θ2 ∈ {φ_s, φ_s + π}, θ4 ∈ {δ4, δ4 + π}, θ6 ∈ {φ_w, φ_w + π} (each shifted by 2π into its
+    limits, left out when it is not within them), the odd angles 0 (shifted likewise); kept
+    when the four axis lines at θ*, from the arm's own joint placements, are within 1e-6 (rad,
+    m) of axis 1's line.
+    """
+    found = []
+    for a2, a4, a6 in itertools.product((0.0, math.pi), repeat=3):
+        q = np.zeros(7)
+        q[[1, 3, 5]] = form.phi[0] + a2, form._delta4 + a4, form.phi[1] + a6
+        q = _boxed(q, lower, upper)
+        wanted = np.zeros(7)
+        wanted[[1, 3, 5]] = form.phi[0] + a2, form._delta4 + a4, form.phi[1] + a6
+        if np.abs(np.remainder(q - wanted + math.pi, 2 * math.pi) - math.pi).max() > 1e-12:
+            continue  # θ* is outside the limits
+        omega, points, pose = _lines_at(arm, q)
+        u, p = omega[0], points[0]
+        gaps = [np.linalg.norm(np.cross(omega[j], u)) for j in _ODD]
+        gaps += [np.linalg.norm(np.cross(points[j] - p, u)) for j in _ODD]
+        if max(gaps) <= _LINE_TOL:
+            signs = np.sign(omega[_ODD] @ u)
+            found.append(Chain(q, pose, u, p, signs))
+    return found
+
+
+def _lines_at(arm, q) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World axis directions (7, 3), points (7, 3) and the hand pose (4, 4) at q (7,)."""
+    T = np.eye(4)
+    omega, points = [], []
+    for joint, angle in zip(arm.joints, q, strict=True):
+        T = T @ joint.placement
+        axis = np.asarray(joint.axis, dtype=float) / np.linalg.norm(joint.axis)
+        omega.append(T[:3, :3] @ axis)
+        points.append(T[:3, 3].copy())
+        turn = np.eye(4)
+        turn[:3, :3] = rotation(axis, angle)
+        T = T @ turn
+    return np.array(omega), np.array(points), T @ arm.tip_placement
+
+
+def chain_members(chain: Chain, T, lower, upper, ref, w) -> np.ndarray:
+    """Return the members nearest ref of ``chain``'s family of pose T, one per 2π shift of s: (M, 7).
+
+    s = Σ σ_j θ_j is the angle of R_T R*ᵀ about the line; a member is θ* with its odd angles
+    replaced by the weighted projection of ref onto Σ σ_j θ_j = s + 2πm within their limits
+    (weights w, a zero weight taken as 1e-9 of the largest). None when T is not within 1e-2 of
+    the family (the line's rotation by s misses T's position or rotation by more): (0, 7).
+    Seeds, not yet solutions: each reproduces T to about its distance from the family.
+    """
+    R = T[:3, :3] @ chain.pose[:3, :3].T
+    u = chain.axis
+    s = math.atan2(
+        0.5 * float(u @ np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])),
+        0.5 * (float(np.trace(R)) - 1.0),
+    )
+    turn = rotation(u, s)
+    moved = turn @ (chain.pose[:3, 3] - chain.point) + chain.point
+    miss = max(
+        float(np.linalg.norm(moved - T[:3, 3])), float(np.abs(turn @ chain.pose[:3, :3] - T[:3, :3]).max())
+    )
+    if not miss <= _CHAIN_SEED:
+        return np.zeros((0, 7))
+    sig = chain.signs
+    lo, hi, r = lower[_ODD], upper[_ODD], ref[_ODD]
+    wj = np.maximum(w[_ODD], 1e-9 * max(float(np.max(w[_ODD])), 1.0))
+    least = float(np.where(sig > 0, lo, -hi).sum())  # the range of Σ σ_j θ_j over the box
+    most = float(np.where(sig > 0, hi, -lo).sum())
+    out = []
+    for m in range(math.ceil((least - s) / (2 * math.pi)), math.floor((most - s) / (2 * math.pi)) + 1):
+        c = s + 2 * math.pi * m
+        a, b = -1.0, 1.0  # bracket λ: Σ σ_j clip(r_j + λ σ_j / w_j) is nondecreasing in λ
+        while _odd_sum(a, r, sig, wj, lo, hi) > c:
+            a *= 2.0
+        while _odd_sum(b, r, sig, wj, lo, hi) < c:
+            b *= 2.0
+        for _ in range(200):
+            mid = 0.5 * (a + b)
+            if mid in (a, b):
+                break
+            if _odd_sum(mid, r, sig, wj, lo, hi) < c:
+                a = mid
+            else:
+                b = mid
+        q = chain.q.copy()
+        q[_ODD] = np.clip(r + 0.5 * (a + b) * sig / wj, lo, hi)
+        out.append(q)
+    return np.array(out).reshape(-1, 7)
+
+
+def _odd_sum(lam: float, r, sig, wj, lo, hi) -> float:
+    """Σ σ_j clip(r_j + λ σ_j / w_j, lo_j, hi_j) [rad]."""
+    return float(sig @ np.clip(r + lam * sig / wj, lo, hi))

@@ -57,6 +57,7 @@ _STARTS = 12  # the most candidates _multistart descends from
 _FAMILY_TOL = 1e-12  # m and rad: ‖e‖ an aligned family's member must be polished to
 _SEED_REACH = 1e-2  # rad (weighted norm): _with_families polishes seeds at most this farther than the answer
 _REF_PATIENCE = 20  # _multistart's Newton from q_ref: iterations without halving the error before it stops
+_SETTLE_PATIENCE = 200  # _settled's last Newton from a seed: iterations without halving the error
 
 
 class SrsIK:
@@ -104,6 +105,7 @@ class SrsIK:
         self.upper.setflags(write=False)
         self._native = compiled_for(self.form, params, (_FK_TOL, *self._tol_gain))
         self._polisher = Polisher(arm)
+        self._chains = family.chains(arm, self.form, self.lower, self.upper)
         self._inexact = params.misfit > _EXACT
         self._near = (math.inf, math.inf)  # set by _closed_nearest
         lo, hi = 2.0 * (self.form._K0 - self.form._rho4), 2.0 * (self.form._K0 + self.form._rho4)
@@ -327,6 +329,10 @@ class SrsIK:
         axes align (θ2 or θ6 = 0) the nearest member of the family θ1 + θ3 (θ5 + θ7) fixed,
         in closed form; where they come within 1 − |cos θ2| ≤ 1e-6 of aligned, that member
         built in joint space and polished onto the pose on the arm's FK (:mod:`planner.ik.srs.family`).
+        Near the stretched elbow with both triples aligned (the four odd axes on one line, the
+        pose fixing only θ1 + θ3 + θ5 + θ7) also the members of that family nearest q_ref,
+        settled on the FK; a candidate that fails its check even polished gives way to the
+        next, and when none passes, to those members and the local solve from q_ref.
         Raises :class:`Unreachable` when the pose has no solution within the limits.
 
         With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), the
@@ -356,12 +362,75 @@ class SrsIK:
         the distance to the singularity), the descent from each of the best distinct
         candidates, the nearest result kept (:meth:`_multistart`).
         """
-        q, b, psi = self._closed_nearest(T, ref, w, window=window)
+        try:
+            first = self._closed_nearest(T, ref, w, window=window)
+        except SolverError as failed:  # no candidate passes its check: the seeds of _rescued
+            if window is not None:
+                raise
+            return self._rescued(T, ref, w, failed)
         if window is not None:
-            return q, b, psi
-        found = self._descended(T, ref, w, (q, b, psi))
+            return first
+        found = self._descended(T, ref, w, first)
         if self._near[0] <= search.FAMILY_GAP:
-            return self._with_families(T, ref, w, found)
+            found = self._with_families(T, ref, w, found)
+        if self._near[1] <= search.FAMILY_GAP and self._chains:
+            found = self._with_chains(T, ref, w, found)
+        return found
+
+    def _settled(self, T, seed, ref, w) -> np.ndarray | None:
+        """Return ``seed`` polished onto T (Newton, else Gauss–Newton) and descended toward ref, or None.
+
+        :meth:`Polisher.polish`, and where it stalls above 1e-12 (at a singular root)
+        :meth:`Polisher.finish`; then :meth:`Polisher.descend` along the solutions no less
+        exact; None unless the result passes :meth:`_passes`.
+        """
+        p, err = self._polisher.polish(T, seed)
+        if not err <= _FAMILY_TOL:
+            p, err = self._polisher.finish(T, p)
+        if not err <= _FAMILY_TOL:
+            p, err = self._polisher.polish(T, seed, patience=_SETTLE_PATIENCE)
+        if not err <= _FAMILY_TOL:
+            return None
+        d = self._polisher.descend(T, p, ref, weights=w, tol=max(_DESCENT_TOL, 1.001 * err))
+        p = d if self._passes(T[None], d[None, None])[0, 0] else p
+        return p if self._passes(T[None], p[None, None])[0, 0] else None
+
+    def _with_chains(self, T, ref, w, found):
+        """(q, b, ψ): ``found`` or, when nearer ref, a solution settled from a chain family's member.
+
+        Near the stretched elbow with both triples aligned the pose fixes only the sum of the
+        odd angles (:func:`planner.ik.srs.family.chain_members`): the ψ parameterization
+        resolves that family to its rounding only. Each member nearest ref is settled on the
+        arm's FK (:meth:`_settled`); the nearest one that passes replaces ``found`` when nearer
+        in the weighted norm (``found`` None: any that passes).
+        """
+        best = math.inf if found is None else float(w @ (found[0] - ref) ** 2)
+        kept = None
+        for chain in self._chains:
+            for seed in family.chain_members(chain, T, self.lower, self.upper, ref, w):
+                p = self._settled(T, seed, ref, w)
+                if p is not None and float(w @ (p - ref) ** 2) < best:
+                    kept, best = p, float(w @ (p - ref) ** 2)
+        if kept is None:
+            return found
+        psi, b = self.arm_angle(kept)
+        return kept, b, psi
+
+    def _rescued(self, T, ref, w, failed: SolverError):
+        """(q, b, ψ) when every closed-form candidate failed its check; else raise ``failed``.
+
+        The nearest of: the chain families' members (:meth:`_with_chains`) and the numeric
+        solve from ref (:meth:`_settled` of ref clipped into the limits). Where the pose is
+        exactly singular the closed form's candidates may miss it by more than 1e-9 (e.g.
+        θ2, θ6 = 0 with the elbow stretched to 1e-7); an answer found here passes the same check.
+        """
+        found = self._with_chains(T, ref, w, None) if self._chains else None
+        p = self._settled(T, np.clip(ref, self.lower, self.upper), ref, w)
+        if p is not None and (found is None or float(w @ (p - ref) ** 2) < float(w @ (found[0] - ref) ** 2)):
+            psi, b = self.arm_angle(p)
+            found = (p, b, psi)
+        if found is None:
+            raise failed
         return found
 
     def _descended(self, T, ref, w, first):
@@ -522,14 +591,21 @@ class SrsIK:
         if not any(per):
             raise self._unreachable(T)
         found = search.nearest(self.form, ps, self.lower, self.upper, per, ref, w, window=window, ranked=True)
+        failed = None
         for _value, b, psi, q in found[:_CANDIDATES]:
-            # a candidate in the widened limits only may not be a solution within the limits:
-            # polished, else the next one; a strictly in-limit candidate that fails is a bug
+            # a candidate that fails its check even polished: the next one (the first strictly
+            # in-limit failure is raised when none passes: the caller's _rescued tries more)
             strict = bool(np.all((q >= self.lower - LIMIT_TOL) & (q <= self.upper + LIMIT_TOL)))
-            fixed = self._repaired(T, np.clip(q, self.lower, self.upper)[None], np.array([strict]), "nearest")
+            try:
+                fixed = self._repaired(
+                    T, np.clip(q, self.lower, self.upper)[None], np.array([strict]), "nearest"
+                )
+            except SolverError as err:
+                failed = failed or err
+                continue
             if len(fixed):
                 return fixed[0], int(b), float(psi)
-        raise SolverError(_NO_CANDIDATE)
+        raise failed or SolverError(_NO_CANDIDATE)
 
     def follow(self, Ts, *, q0=None, dt: float = 0.01, collision=None) -> Trajectory:
         """Joint trajectory (N, 7) following hand poses Ts (N, 4, 4), exact at every sample.
