@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import HOAP2_REACH
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import planner as pl
@@ -131,8 +133,8 @@ BAD = [
     (
         "q_deg = [10.0, 15.0, 0.0, 30.0]",
         "q_deg = [10.0, 15.0, 0.0, 300.0]",
-        "start.q",
-        "outside the joint limits",
+        "start.q_deg",
+        "outside the joint limits of hoap2: joint 4",
     ),
     (
         "q_deg = [10.0, 15.0, 0.0, 30.0]",
@@ -335,3 +337,37 @@ def test_shipped_reach_problems_have_smooth_rows_beside_the_step():
                 assert twin is not None, f"{name}: {c.name} has no -smooth twin"
                 assert twin.mode == c.mode and twin.options == {**c.options, "go": "smooth", "go_time": 0.5}
                 assert f"{c.name}-smooth" in p.expect and "gap" in p.expect[f"{c.name}-smooth"]
+
+
+@settings(derandomize=True, deadline=None, max_examples=25)
+@given(
+    joint=st.integers(0, 3),
+    side=st.sampled_from([-1.0, 1.0]),
+    excess=st.floats(1e-3, 1e5),
+    degrees=st.booleans(),
+)
+def test_a_start_outside_the_limits_names_its_key_joint_and_value(
+    tmp_path_factory, joint, side, excess, degrees
+):
+    """The message names the key the file gives (q or q_deg), the joint and its value in that unit.
+
+    The truth: HOAP-2's own limits, the value written into the file.
+    """
+    arm = pl.robots.hoap2()
+    q = 0.5 * (arm.lower + arm.upper)
+    q[joint] = (arm.upper[joint] if side > 0 else arm.lower[joint]) + side * excess * (
+        np.pi / 180.0 if degrees else 1.0
+    )
+    key, shown = ("q_deg", np.degrees(q)) if degrees else ("q", q)
+    path = tmp_path_factory.mktemp("start") / "s.toml"
+    path.write_text(
+        f'name = "s"\n[robot]\nkind = "hoap2"\n[start]\n{key} = {[float(x) for x in shown]}\n'
+        "[target]\nposition = [0.14, 0.03, -0.03]\n"
+    )
+    with pytest.raises(pl.ProblemFileError) as err:
+        pl.problems.load(str(path))
+    text = str(err.value)
+    assert text.startswith(f"{path}: key 'start.{key}': start configuration is outside the joint limits"), (
+        text
+    )
+    assert f"joint {joint + 1} ({arm.joint_names[joint]}) at {pl._checks.fmt(shown[joint])}" in text, text

@@ -805,8 +805,15 @@ def _start(root: _Table, arm) -> np.ndarray:
     q0 = _angles(start, "q", arm.n, required=True)
     start.done({"q", "q_deg"})
     if not arm.within_limits(q0):
+        key = "q_deg" if start.has("q_deg") else "q"  # the key the file gives, in its unit
+        scale, unit = (180.0 / np.pi, "°") if key == "q_deg" else (1.0, " rad")
+        j = int(np.argmax((q0 < arm.lower) | (q0 > arm.upper)))
         start.fail(
-            start.dotted("q"), "", reason=f"start configuration is outside the joint limits of {arm.name}"
+            start.dotted(key),
+            "",
+            reason=f"start configuration is outside the joint limits of {arm.name}: joint {j + 1} "
+            f"({arm.joint_names[j]}) at {_checks.fmt(scale * q0[j])}{unit} is outside "
+            f"[{_checks.fmt(scale * arm.lower[j])}, {_checks.fmt(scale * arm.upper[j])}]{unit}",
         )
     return q0
 
