@@ -402,12 +402,16 @@ class SrsIK:
         odd angles (:func:`planner.ik.srs.family.chain_members`): the ψ parameterization
         resolves that family to its rounding only. Each member nearest ref is settled on the
         arm's FK (:meth:`_settled`); the nearest one that passes replaces ``found`` when nearer
-        in the weighted norm (``found`` None: any that passes).
+        in the weighted norm (``found`` None: any that passes). Where some member is near the
+        pose, ref itself (clipped into the limits) is settled likewise, as one more seed.
         """
         best = math.inf if found is None else float(w @ (found[0] - ref) ** 2)
         kept = None
-        for chain in self._chains:
-            for seed in family.chain_members(chain, T, self.lower, self.upper, ref, w):
+        seeds = [family.chain_members(chain, T, self.lower, self.upper, ref, w) for chain in self._chains]
+        if any(len(s) for s in seeds):  # the pose is near a chain family: also the local solve from ref
+            seeds.append(np.clip(ref, self.lower, self.upper)[None])
+        for members in seeds:
+            for seed in members:
                 p = self._settled(T, seed, ref, w)
                 if p is not None and float(w @ (p - ref) ** 2) < best:
                     kept, best = p, float(w @ (p - ref) ** 2)
