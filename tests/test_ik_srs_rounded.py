@@ -321,7 +321,7 @@ def test_stretched_and_aligned_poses_get_a_verified_nearest(rounded, case):
     strict=True, reason="the nearest of a stretched, aligned pose is not always the global one"
 )
 def test_stretched_and_aligned_nearest_is_global_known_miss(rounded):
-    """A held-out pose (θ2 = θ6 = 0, θ4 = 1.7e-7) where nearest returns a solution 3.90 from q_ref.
+    """A held-out pose (θ2 = θ6 = 0, θ4 = 1.7e-7) where nearest returns a solution 2.62 from q_ref.
 
     The pose came from a configuration 2.34 from q_ref: the chain family's seeds and the
     ψ candidates both settle farther (the remaining defect of issue 18's SRS family).
