@@ -94,8 +94,8 @@ def armar_check(arm, ik, case) -> None:
     q = configuration(arm, u, edge, gap)
     # θ4's lower limit 0 is the stretched arm: exactly there (a family of its own) or ≥ 1e-3 from
     # it. Nearer, θ3 and θ5 are computed to ~4 ε / θ4² only and the feasible θ1 around q can be
-    # ~1e-10 rad wide: with θ2 also at ±90° the seed's θ1 can then be missed by intervals()
-    # (an open case, docs/closed_forms.md "Next to the joint limits"); nearest still finds it
+    # ~1e-10 rad wide: test_armar_shoulder_vertical_near_stretched draws θ4 in [1e-4, 1e-3] with
+    # θ2 at ±90° (below 1e-4 conditioned_tol reaches its cap)
     if 0.0 < q[3] < 1e-3:
         q[3] = 1e-3
     T = arm.fk(q)
@@ -150,16 +150,74 @@ def test_armar_corners_compiled_and_python(arm, ik, name):
         assert np.linalg.norm(solver.nearest(T, q) - q) <= armar_tol(q)
 
 
-@pytest.mark.xfail(strict=True, reason="open: intervals miss the seed's θ1 by 3e-11 (θ4 = 1e-4, θ2 = 90°)")
 def test_armar_open_shoulder_vertical_near_stretched(arm, ik):
     """θ2 on its upper limit 90°, θ3, θ5, θ6 on their lower and θ7 on its upper limit, θ4 = 1e-4.
 
-    The feasible θ1 around q is ~1e-10 wide; intervals() finds [3.3e-11, 6.7e-11] (nearest,
-    which puts its probe θ1 on the grid, returns q).
+    The feasible θ1 around q is ~2e-10 wide, and it used to start at the θ2 = 90° event's
+    computed θ1, 3.3e-11 (the rounding of c = cos(θ1 − ψ) times 1 / sin(acos c) ≈ 5600):
+    intervals() missed q's θ1 = 0. The end is now moved past the event by at most its rounding
+    bound, while the solution stays within half LIMIT_TOL of the limits (to −1.4e-10).
     """
     lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
     q = np.array([0.0, hi[1], lo[2], 1e-4, 0.0, lo[5], hi[6]])
     assert in_intervals(q[0], ik.intervals(arm.fk(q)))
+
+
+@st.composite
+def shoulder_vertical(draw):
+    """Draw (u, edge, gap, noise) with θ2 at ±90° (its limits), θ4 ∈ [1e-4, 1e-3] and more limits.
+
+    θ2 on (or GAPS from) its lower or upper limit, the upper arm vertical; θ4 log-uniform in
+    [1e-4, 1e-3] (the nearly stretched elbow, down to where conditioned_tol reaches its cap);
+    one to three of θ1, θ3, θ5, θ6, θ7 on (or next to) a limit, as in :func:`at_limits`.
+    """
+    u, edge, gap, noise = draw(at_limits(free=(1, 3)))
+    if (edge != 0).sum() > 3:  # at_limits puts two or three; θ2 is one more
+        edge[np.flatnonzero(edge)[0]] = 0
+    edge[1] = draw(st.sampled_from([-1, 1]))
+    u[3] = 10.0 ** draw(st.floats(-4.0, -3.0))  # θ4 itself: its range starts at 0
+    return u, edge, gap, noise
+
+
+def shoulder_vertical_check(arm, ik, case) -> None:
+    """The seed's θ1 is in its branch's intervals, nearest(T, q) is q, nearest(T, q_ref) beats q, a scan."""
+    u, edge, gap, noise = case
+    q = configuration(arm, u, edge, gap)
+    q[3] = u[3]
+    # θ3 ∈ {0, π} is the reach tangency, where the two θ2 branches γ ± δ meet: δ ≈ 0.48 θ4 |sin θ3|
+    # there and acos loses ε / δ, 2e-8 rad at θ3 = 0 (a closed form's own limit, not an
+    # interval's: θ2 on its limit is then computed beyond LIMIT_TOL). |sin θ3| ≥ 0.2 keeps
+    # θ2's error ≤ 2e-11 at θ4 = 1e-4, θ3's and θ5's (÷ θ4) within their conditioned_tol
+    if abs(math.sin(q[2])) < 0.2:
+        k = round(q[2] / math.pi)  # θ3 next to 0 or −π (its limits are not)
+        q[2] = k * math.pi + math.copysign(math.asin(0.2), q[2] - k * math.pi)
+    T = arm.fk(q)
+    Q, ok = ik.solve_batch(T[None], [q[0]])
+    own = [s for s in (0, 1) if ok[0, s] and np.abs(Q[0, s] - q).max() <= armar_tol(q)]
+    assert own, (q.tolist(), Q[0].tolist())
+    assert any(in_intervals(q[0], ik.intervals(T, branch=1 - 2 * s)) for s in own), q.tolist()
+    check_nearest(arm, ik, T, q, noise, arm.lower[0], arm.upper[0], 2001, armar_tol(q))
+
+
+@settings(FAST, max_examples=6)
+@given(case=shoulder_vertical())
+def test_armar_shoulder_vertical_near_stretched(arm, ik, case):
+    shoulder_vertical_check(arm, ik, case)
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=shoulder_vertical())
+def test_armar_shoulder_vertical_near_stretched_many(arm, ik, case):
+    shoulder_vertical_check(arm, ik, case)
+
+
+def test_armar_shoulder_vertical_compiled_and_python(arm):
+    """The C search and the Python reference agree on the intervals of the open case (to 1e-12 rad)."""
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    T = arm.fk(np.array([0.0, hi[1], lo[2], 1e-4, 0.0, lo[5], hi[6]]))
+    fast, slow = (pl.ik.ArmarIK(arm, compiled=c).intervals(T) for c in (True, False))
+    assert len(fast) == len(slow) and np.allclose(fast, slow, rtol=0.0, atol=1e-12), (fast, slow)
 
 
 # -- SRS (the nominal iiwa 14): ψ ------------------------------------------------------------------

@@ -29,7 +29,10 @@ at once by :func:`planner.ik.armar.closed_form.solve_arrays`, for both branches 
 change of feasibility between neighbouring points is then refined until the bracket is
 below 1e-13 rad: by regula falsi (Illinois) on the smallest signed limit margin of θ3,
 θ5, θ6, θ7, which is continuous in θ1, or by bisection next to a closed-form event.
-Interval ends at the closed-form events are exact (the grid contains them); the
+Interval ends at the closed-form events are the events' computed θ1 (the grid contains
+them), moved outward past a θ2 or θ4 event by at most its rounding bound
+(``_event_error``: |δc| / |sin(θ1 − ψ)|, large where the event's two θ1 nearly meet) as far
+as the solution stays within the limits to half ``LIMIT_TOL``; the
 others are exact to ~1e-13 rad, where θ3, θ5, θ6, θ7 are within their limits up to half
 of ``LIMIT_TOL`` (the solution there is clipped by at most 5e-11 rad), θ3's and θ5's
 widened by :func:`planner.ik.armar.closed_form.conditioned_tol` (near the stretched elbow,
@@ -383,36 +386,53 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
     """Move each bracket (good feasible, bad infeasible) to the feasibility change, < 1e-13 rad.
 
     Inside a closed-form sub-interval only θ3, θ5, θ6, θ7 can change feasibility there:
-    the change is the root of f(θ1) = margin + tol, found by the Illinois variant of
+    the change is the root of f(θ1) = margin − ``_END_SLACK``, found by the Illinois variant of
     regula falsi (superlinear, bracketing). Where the closed-form conditions fail at the
     bad end (a breakpoint), plain bisection of the feasibility is used.
+
+    An end at a θ2 or θ4 event (the closed-form conditions failing on the whole piece beyond
+    it) is the event's computed θ1, which is exact only to its rounding E
+    (:func:`_event_error`: 3e-11 rad with θ2 on 90° and θ4 = 1e-4, where the seed on that
+    limit can lie outside it). It is moved outward by at most E, as far as the solution
+    there stays within the limits to half LIMIT_TOL, as every other end (θ2's and θ4's
+    margins then join f; :func:`_past_event`).
     """
     Rl = R.tolist()
     wl = [float(v) for v in w]
     lo_l, hi_l = list(map(float, lower)), list(map(float, upper))
+    tol = LIMIT_TOL
 
-    def base_and_f(th):
+    def evaluate(th):
+        """(exists, closed, f) at θ1: the branch exists, θ1, θ2, θ4 within LIMIT_TOL; f as above."""
         q = branch_scalar(lengths, lo_l, wl, Rl, th, s)
         if q is None:
-            return False, -1.0
-        tol = LIMIT_TOL
-        base = lo_l[0] - tol <= th <= hi_l[0] + tol and q[1] <= hi_l[1] + tol and q[3] <= hi_l[3] + tol
-        # a hair inside the limits: the solution at the end needs no clipping (exact FK)
-        return base, scanned_margin(q, lo_l, hi_l) - _END_SLACK
+            return False, False, -1.0
+        closed = lo_l[0] - tol <= th <= hi_l[0] + tol and q[1] <= hi_l[1] + tol and q[3] <= hi_l[3] + tol
+        return True, closed, scanned_margin(q, lo_l, hi_l) - _END_SLACK
+
+    def past(th):
+        """(ok, f) past a θ2 or θ4 event: f with θ2's and θ4's margins (−inf: no branch), ok: f ≥ 0."""
+        q = branch_scalar(lengths, lo_l, wl, Rl, th, s)
+        if q is None or not lo_l[0] - tol <= th <= hi_l[0] + tol:
+            return False, -math.inf
+        m = min(scanned_margin(q, lo_l, hi_l), _arc_margin(q[1], lo_l[1], hi_l[1]), hi_l[3] - q[3])
+        return m >= _END_SLACK, m - _END_SLACK
 
     out = np.empty(len(good))
     for k, (a, b) in enumerate(zip(good.tolist(), bad.tolist(), strict=True)):
-        _, fa = base_and_f(a)
-        base_b, fb = base_and_f(b)
+        _, _, fa = evaluate(a)
+        ex_b, base_b, fb = evaluate(b)
         if not base_b:
             # reach, θ2 and θ4 are constant between the closed-form events, which are grid
-            # points: if they fail at the midpoint they fail on all of (a, b), and a is the end
-            if not base_and_f(0.5 * (a + b))[0]:
-                out[k] = a
+            # points: if they fail at the midpoint they fail on all of (a, b), and a is the
+            # event (exact to its rounding, past which a θ2 or θ4 event's end may move)
+            ex_m, base_m, _ = evaluate(0.5 * (a + b))
+            if not base_m:
+                out[k] = _past_event(past, a, b, _event_error(lengths, wl, a) if ex_m else 0.0)
                 continue
             # else b is the event itself: the end is most often right at it
             c = b + (a - b) * 1e-11 / abs(b - a)
-            base_c, fc = base_and_f(c)
+            _, base_c, fc = evaluate(c)
             if base_c and fc >= 0.0:
                 a, fa = c, fc
         side = 0
@@ -424,7 +444,7 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
                 c = min(max(c, min(a, b) + 0.01 * abs(b - a)), max(a, b) - 0.01 * abs(b - a))
             else:
                 c = 0.5 * (a + b)
-            base_c, fc = base_and_f(c)
+            _, base_c, fc = evaluate(c)
             if base_c and fc >= 0.0:
                 a, fa = c, fc
                 if side == 1:
@@ -437,3 +457,77 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
                 side = -1
         out[k] = a
     return out
+
+
+_EVENT_ULPS = 64.0  # the rounding of a θ2 / θ4 event's c: this many ulps of its terms' magnitude
+_PROBE_FIRST = 1e-13  # rad past an event: the first probe of _past_event, then ×8 each
+
+
+def _event_error(lengths, w, th: float) -> float:
+    """Return E [rad], the rounding bound of a θ2 or θ4 event's computed θ1 = ``th``; 0 at a double root.
+
+    The event is θ1 = ψ ± acos c with c = N / (2 l_s ρ) a ratio of sums of squares:
+    N = ρ² + l_s² + w_z² + l_u² − l_f² ± 2 l_u w_z for θ2 (ρ² + l_s² + w_z² − d²max for θ4).
+    Each of its ~12 operations, and the wrist w = p − l_h n itself, is exact to an ulp of
+    the largest term, so |δc| ≤ 64 ε (ρ² + l_s² + w_z² + l_u² + l_f² + 2 l_u |w_z|) / (2 l_s ρ)
+    (a generous γ_n bound), and θ1 moves by |δc| / |sin(θ1 − ψ)|. Within ``_DOUBLE_ROOT``
+    of c = ±1 (a double root, where the event's two θ1 meet at ψ, put on the grid) E is 0.
+    """
+    ls, lu, lf = lengths
+    wx, wy, wz = w
+    rho = math.hypot(wx, wy)
+    sin = abs(math.sin(th - math.atan2(wy, wx)))
+    if rho <= 1e-12 or sin * sin <= 2.0 * _DOUBLE_ROOT:
+        return 0.0
+    terms = rho * rho + ls * ls + wz * wz + lu * lu + lf * lf + 2.0 * lu * abs(wz)
+    return _EVENT_ULPS * math.ulp(1.0) * terms / (2.0 * ls * rho) / sin
+
+
+def _past_event(past, a: float, b: float, E: float) -> float:
+    """Return the end at the event a moved toward b by at most E, as far as ``past`` stays ok.
+
+    Probes at min(1e-13 · 8^i, E) rad from a (never beyond the middle of (a, b)), then
+    regula falsi (Illinois; bisection where the branch is missing, f = −inf) on past's f between the
+    farthest probe that is ok and the first that is not, to 1e-13 rad.
+    """
+    lim = min(E, 0.5 * abs(b - a))
+    if not lim > 0.0:
+        return a
+    x0, d, h = a, math.copysign(1.0, b - a), min(_PROBE_FIRST, lim)
+    f_a = None  # f at a, once a is a probe that is ok
+    while True:
+        ok, f = past(x0 + d * h)
+        if not ok:
+            b, f_b = x0 + d * h, f
+            break
+        a, f_a = x0 + d * h, f
+        if h >= lim:
+            return a
+        h = min(8.0 * h, lim)
+    side = 0
+    for _ in range(_MAX_ITER):
+        if abs(b - a) <= _BRACKET_TOL:
+            break
+        if f_a is not None and math.isfinite(f_b) and f_a > f_b:
+            c = b - f_b * (b - a) / (f_b - f_a)
+            c = min(max(c, min(a, b) + 0.01 * abs(b - a)), max(a, b) - 0.01 * abs(b - a))
+        else:
+            c = 0.5 * (a + b)
+        ok, fc = past(c)
+        if ok:
+            a, f_a = c, fc
+            if side == 1:
+                f_b *= 0.5
+            side = 1
+        else:
+            b, f_b = c, fc
+            if side == -1 and f_a is not None:
+                f_a *= 0.5
+            side = -1
+    return a
+
+
+def _arc_margin(x: float, lo: float, hi: float) -> float:
+    """Signed circular distance (rad) of the angle x to the arc [lo, hi]: > 0 inside, < 0 outside."""
+    x = lo + (x - lo) % (2.0 * math.pi)
+    return min(x - lo, hi - x) if x <= hi else -min(x - hi, lo + 2.0 * math.pi - x)

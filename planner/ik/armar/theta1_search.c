@@ -26,6 +26,8 @@
 #define DOUBLE_ROOT 1e-9 /* intervals._DOUBLE_ROOT */
 #define END_SLACK (-0.5 * LIMIT_TOL) /* intervals._END_SLACK */
 #define MAX_ITER 200
+#define PROBE_FIRST 1e-13 /* intervals._PROBE_FIRST: the first probe past an event, then ×8 */
+#define EVENT_ULPS 64.0 /* intervals._EVENT_ULPS */
 #define MAX_ROUNDS 16
 #define FD_STEP 1e-7
 #define NEWTON_ITERS 30
@@ -614,29 +616,96 @@ static int grid_insert(const Pose *P, Grid *g, Vec *hits) {
 }
 
 /* intervals._refine_ends: one bracket (good feasible, bad infeasible) moved to the
- * feasibility change by Illinois regula falsi on the margin, or bisection by an event */
-static void base_and_f(const Pose *P, double th, int s, int *base, double *f) {
+ * feasibility change by Illinois regula falsi on the margin, or bisection by an event; an
+ * end at a θ2 or θ4 event moved past it by at most its rounding (intervals._past_event) */
+static void base_and_f(const Pose *P, double th, int s, int *exists, int *base, double *f) {
     double q[7];
     if (!branch(P, th, s, q)) {
-        *base = 0;
+        *exists = *base = 0;
         *f = -1.0;
         return;
     }
+    *exists = 1;
     *base = P->lo[0] - LIMIT_TOL <= th && th <= P->hi[0] + LIMIT_TOL && q[1] <= P->hi[1] + LIMIT_TOL &&
             q[3] <= P->hi[3] + LIMIT_TOL;
     *f = margin_of(P, q) - END_SLACK;
 }
 
+/* intervals._refine_ends' past: f with θ2's and θ4's margins (−inf: no branch); ok: f ≥ 0 */
+static int past(const Pose *P, double th, int s, double *f) {
+    double q[7];
+    if (!branch(P, th, s, q) || !(P->lo[0] - LIMIT_TOL <= th && th <= P->hi[0] + LIMIT_TOL)) {
+        *f = -INFINITY;
+        return 0;
+    }
+    double m = dmin(margin_of(P, q), dmin(joint_margin(P, 1, q[1]), P->hi[3] - q[3]));
+    *f = m - END_SLACK;
+    return m >= END_SLACK;
+}
+
+/* intervals._event_error: the rounding bound of a θ2 / θ4 event's θ1; 0 at a double root */
+static double event_error(const Pose *P, double th) {
+    double wx = P->w[0], wy = P->w[1], wz = P->w[2];
+    double rho = hypot(wx, wy), sn = fabs(sin(th - atan2(wy, wx)));
+    if (rho <= 1e-12 || sn * sn <= 2.0 * DOUBLE_ROOT) return 0.0;
+    double terms = rho * rho + P->ls * P->ls + wz * wz + P->lu * P->lu + P->lf * P->lf + 2.0 * P->lu * fabs(wz);
+    return EVENT_ULPS * ULP * terms / (2.0 * P->ls * rho) / sn;
+}
+
+/* intervals._past_event */
+static double past_event(const Pose *P, double a, double b, int s, double E) {
+    double lim = dmin(E, 0.5 * fabs(b - a));
+    if (!(lim > 0.0)) return a;
+    double x0 = a, d = b > a ? 1.0 : -1.0, h = dmin(PROBE_FIRST, lim), f, f_a = 0.0, f_b, c, fc;
+    int have_a = 0;
+    for (;;) {
+        if (!past(P, x0 + d * h, s, &f)) {
+            b = x0 + d * h;
+            f_b = f;
+            break;
+        }
+        a = x0 + d * h;
+        f_a = f;
+        have_a = 1;
+        if (h >= lim) return a;
+        h = dmin(8.0 * h, lim);
+    }
+    int side = 0;
+    for (int it = 0; it < MAX_ITER; it++) {
+        if (fabs(b - a) <= BRACKET_TOL) break;
+        if (have_a && isfinite(f_b) && f_a > f_b) {
+            c = b - f_b * (b - a) / (f_b - f_a);
+            double w = fabs(b - a);
+            c = fmin(fmax(c, fmin(a, b) + 0.01 * w), fmax(a, b) - 0.01 * w);
+        } else {
+            c = 0.5 * (a + b);
+        }
+        if (past(P, c, s, &fc)) {
+            a = c;
+            f_a = fc;
+            have_a = 1;
+            if (side == 1) f_b *= 0.5;
+            side = 1;
+        } else {
+            b = c;
+            f_b = fc;
+            if (side == -1 && have_a) f_a *= 0.5;
+            side = -1;
+        }
+    }
+    return a;
+}
+
 static double refine_end(const Pose *P, double a, double b, int s) {
-    int base_a, base_b, base_c;
+    int ex_b, base_b, ex_c, base_c;
     double fa, fb, fc, c;
-    base_and_f(P, a, s, &base_a, &fa);
-    base_and_f(P, b, s, &base_b, &fb);
+    base_and_f(P, a, s, &ex_c, &base_c, &fa);
+    base_and_f(P, b, s, &ex_b, &base_b, &fb);
     if (!base_b) {
-        base_and_f(P, 0.5 * (a + b), s, &base_c, &fc);
-        if (!base_c) return a;
+        base_and_f(P, 0.5 * (a + b), s, &ex_c, &base_c, &fc);
+        if (!base_c) return past_event(P, a, b, s, ex_c ? event_error(P, a) : 0.0);
         c = b + (a - b) * 1e-11 / fabs(b - a);
-        base_and_f(P, c, s, &base_c, &fc);
+        base_and_f(P, c, s, &ex_c, &base_c, &fc);
         if (base_c && fc >= 0.0) {
             a = c;
             fa = fc;
@@ -652,7 +721,7 @@ static double refine_end(const Pose *P, double a, double b, int s) {
         } else {
             c = 0.5 * (a + b);
         }
-        base_and_f(P, c, s, &base_c, &fc);
+        base_and_f(P, c, s, &ex_c, &base_c, &fc);
         if (base_c && fc >= 0.0) {
             a = c;
             fa = fc;
