@@ -478,3 +478,56 @@ def test_near_seeds_from_the_widened_ideal_arm(near_case):
     with pytest.raises(pl.errors.Unreachable):
         ik.ideal.nearest(T, q)
     assert np.linalg.norm(ik.nearest(T, q) - q) <= 1e-9
+
+
+@settings(FAST, max_examples=6)
+@given(
+    u=st.lists(st.floats(0.1, 0.9), min_size=7, max_size=7),
+    lam=st.lists(st.floats(-0.05, 0.05), min_size=6, max_size=6),
+    sense=st.sampled_from([-1, 1]),
+)
+def test_settle_reaches_the_constrained_minimum_at_an_arc_end(near_case, u, lam, sense):
+    """Q_ref built from the KKT conditions at q (θ7 on a bound): settle from 1e-5 along the arc returns q.
+
+    q has θ7 on its upper (sense 1) or lower limit; q_ref = q + sense · 0.1 e7 + Jᵀλ, so
+    (q − q_ref) = −Jᵀλ − 0.1 sense e7: the gradient lies in the normal space of the
+    solutions plus the bound's outward normal with a positive multiplier, and q is the
+    constrained minimum (the arc end; the first-order term rules).
+    """
+    arm, ik = near_case
+    pol = ik._polisher
+    q = configuration(arm, np.array(u), np.array([0, 0, 0, 0, 0, 0, sense]), np.zeros(7))
+    T = arm.fk(q)
+    _, J = pol._search(T).error_jacobian(q)
+    q_ref = q + 0.1 * sense * np.eye(7)[6] + J.T @ np.array(lam)
+    x, err = pol.polish(T, q - sense * np.eye(7)[6] * 1e-5, hold=6)  # θ7 1e-5 inside: the arc
+    assert err <= 1e-13 and abs(x[6] - q[6]) == pytest.approx(1e-5, rel=1e-6)
+    s = pol.settle(T, x, q_ref, tol=1e-13)
+    assert_solves(arm, T, s)
+    assert np.abs(s - q).max() <= 1e-10, (s - q).tolist()
+
+
+@settings(FAST, max_examples=6)
+@given(
+    u=st.lists(st.floats(0.1, 0.9), min_size=7, max_size=7),
+    lam=st.lists(st.floats(-0.05, 0.05), min_size=6, max_size=6),
+    off=st.floats(-1e-3, 1e-3),
+)
+def test_settle_reaches_an_interior_stationary_point(near_case, u, lam, off):
+    """q_ref = q + Jᵀλ makes q a stationary point of the distance on the self-motion (a minimum for small λ).
+
+    From a solution ~1e-3 away along the curve settle returns q (to 1e-9 rad: the secant on
+    g = tᵀ(x − q_ref), exact to rounding at a simple root), no farther than the start.
+    """
+    arm, ik = near_case
+    pol = ik._polisher
+    q = configuration(arm, np.array(u), np.zeros(7, dtype=int), np.zeros(7))
+    T = arm.fk(q)
+    _, J = pol._search(T).error_jacobian(q)
+    q_ref = q + J.T @ np.array(lam)
+    x, err = pol.polish(T, q + off * np.eye(7)[0], hold=0)  # θ1 moved by off: another point of the curve
+    assert err <= 1e-13
+    s = pol.settle(T, x, q_ref, tol=1e-13)
+    assert_solves(arm, T, s)
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(x - q_ref) + 1e-15
+    assert np.abs(s - q).max() <= 1e-9, (s - q).tolist()

@@ -77,6 +77,7 @@ _WIDEN_GAIN = 32.0  # the widened ideal arm's ranges: this times the deviation m
 _WIDEN_CAP = 0.05  # rad ... up to this
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
+_SETTLE_NEAR = 1e-3  # rad: an answer with a joint this near a bound (not on it) is settled (_settled)
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -564,8 +565,8 @@ class NearIK:
             # the local solve from q_ref competes
             local = self._from_ref(T, ref, w)
             if local is not None and _dist(local, ref, w) < _dist(best, ref, w):
-                return local
-            return best
+                return self._settled(T, local, ref, w)
+            return self._settled(T, best, ref, w)
         # the other seeds: the ideal arm's solutions on a grid of its redundancy parameter and at
         # its intervals' ends and middles (near the stretched elbow also at the poses of other
         # elbow angles), the nearest polished, the nearest of those descended
@@ -616,8 +617,23 @@ class NearIK:
                     if self._passes(T, p[None])[0]:
                         found.append(p)
         if found:
-            return min(found, key=lambda x: _dist(x, ref, w))
+            return self._settled(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w)
         return self._numeric(T, ref, w)
+
+    def _settled(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
+        """Return q, or its KKT Newton refinement (:meth:`Polisher.settle`) when that passes and is nearer.
+
+        Only where a joint lies within 1e-3 rad of a bound but not on it: the descent's answer
+        can then stop short of the arc's end (~1e-7 … 1e-6 rad of distance), where its error is
+        linear; elsewhere a stationary point's is quadratic (below 1e-15 rad).
+        """
+        gap = np.minimum(q - self.lower, self.upper - q)
+        if not np.any((gap > 0.0) & (gap < _SETTLE_NEAR)):
+            return q
+        p = self._polisher.settle(T, q, ref, weights=w, tol=0.1 * POSE_TOL)
+        if _dist(p, ref, w) < _dist(q, ref, w) and self._passes(T, p[None])[0]:
+            return p
+        return q
 
     def _aligned_seeds(self, T: np.ndarray, ref: np.ndarray) -> list[np.ndarray]:
         """Return ref projected onto the aligned corner of T's solutions (SRS arms aligned at q = 0).

@@ -27,6 +27,16 @@ is a seed, refined here on the arm's own kinematics. Notation as in
   not held at a limit (d = q − q_ref), clipped into the limits and a trust radius, then
   restored onto e = 0 by Gauss–Newton; a step is kept when the restored point is a
   solution nearer q_ref. Its fixed point is a KKT point of the nearest problem.
+* :meth:`Polisher.settle` — from the descent's answer, Newton on the KKT conditions of the
+  same problem along the one-dimensional self-motion of a 7-joint arm (J (6, 7) of full
+  rank): with t the unit null vector of J and g = tᵀ W (q − q_ref), the stationary points
+  are g = 0 (secant steps Δs = −g / h along t, h the secant curvature of g, each step
+  restored onto e = 0 by :meth:`finish`'s undamped Gauss–Newton, whose minimum-norm step is
+  orthogonal to t) and the ends of the arcs within the limits, where a joint j meets its
+  bound b_j: e = 0 with q_j = b_j held (the other six), kept when the bound's multiplier
+  has its sign (−g along the arc's inward direction points out of it). Superlinear where
+  the descent, a projected gradient, converges linearly and stops ~1e-7 short at such an
+  end.
 * :meth:`Polisher.pose_error` — the check, by the arm's Pinocchio forward kinematics
   (independent of the compiled chain the iterations use): position error ‖Δp‖ [m] and the
   largest rotation-matrix entry error (max |ΔR|), the larger of the two.
@@ -56,6 +66,9 @@ _DAMPING = 1e-12  # λ̄ of the restoration and of the descent's least squares
 _UNDAMPED = 1e-30  # λ of finish's steps (keeps the box sub-problems strictly convex)
 _FINISH_STEPS = 40  # most steps of finish
 _WEIGHT_FLOOR = 1e-9  # relative: weights below this times the largest are raised to it
+_SETTLE_ITERS = 12  # most secant / end steps of settle
+_SETTLE_GAIN = 2e-13  # settle stops where Newton's step would bring q_ref nearer by < half this [rad]
+_SINGULAR_RATIO = 1e-12  # σ_min / σ_max of J below which settle leaves q as it is
 
 
 class Polisher:
@@ -187,6 +200,71 @@ class Polisher:
             return search.nearest(q, np.asarray(q_ref, dtype=float), tol=tol, max_iter=_DESCENT_ITERS)
         return _weighted_descent(search, q, np.asarray(q_ref, dtype=float), w, self.lower, self.upper, tol)
 
+    def settle(
+        self, T: np.ndarray, q: np.ndarray, q_ref: np.ndarray, *, weights=None, tol: float
+    ) -> np.ndarray:
+        """Newton on the KKT conditions of min Σ w_j (q_j − r_j)² on the solutions, from the solution q.
+
+        q (7,) a solution of T (4, 4) near a KKT point (the descent's answer), q_ref (7,),
+        weights (7,) ≥ 0 or None (all 1; floored at 1e-9 × the largest); module docstring.
+        Returns a solution (‖e‖ ≤ ``tol`` [m, rad], within the limits) no farther from q_ref
+        than q, or q itself (also for arms with other than 7 joints and at a singular q,
+        σ_min(J) ≤ 1e-12 σ_max(J), where the self-motion is not one curve). It stops where
+        a Newton step would gain less than 1e-13 rad of distance, or a joint on its bound
+        blocks it, or after 12 steps.
+        """
+        q = np.clip(np.array(q, dtype=float), self.lower, self.upper)
+        ref = np.asarray(q_ref, dtype=float)
+        if q.shape[0] != 7:
+            return q
+        w = np.ones(7) if weights is None else np.asarray(weights, dtype=float)
+        w = np.maximum(w, _WEIGHT_FLOOR * max(float(w.max()), 1e-300))
+        search = self._search(T)
+        best, best_d = q, float(w @ (q - ref) ** 2)
+        x, prev = q, None  # prev: (x, g, t) of the last step, for the secant
+        for _ in range(_SETTLE_ITERS):
+            e, J = search.error_jacobian(x)
+            t = _tangent(J)
+            if t is None:
+                break
+            if prev is not None and t @ prev[2] < 0.0:
+                t = -t  # the same sense along the curve as the last step's (SVD's sign is arbitrary)
+            g, h = float(t @ (w * (x - ref))), float(t @ (w * t))
+            if prev is not None:
+                ds = float(t @ (x - prev[0]))
+                if ds != 0.0 and (g - prev[1]) / ds > 0.0:
+                    h = (g - prev[1]) / ds
+            step = -g / h
+            at = (x <= self.lower) | (x >= self.upper)
+            # the step along t stops where a joint meets its bound (the arc's end)
+            room = np.where(step * t > 0.0, self.upper - x, self.lower - x)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                reach = np.where((step * t != 0.0) & ~at, room / (step * t), np.inf)
+            if np.any(at & (step * t * np.where(x >= self.upper, 1.0, -1.0) > 0.0)):
+                break  # a joint on its bound blocks the descent: its multiplier has its sign
+            j = int(np.argmin(reach))
+            if reach[j] >= 1.0 and g * g / h <= _SETTLE_GAIN * math.sqrt(best_d):
+                break  # a stationary point to ~1e-13 rad of distance (its decrease g²/h over 2√D)
+            lower, upper = self.lower, self.upper
+            y = x + min(reach[j], 1.0) * step * t
+            if reach[j] < 1.0:  # the arc's end within the step: e = 0 with q_j on its bound
+                y[j] = self.upper[j] if step * t[j] > 0.0 else self.lower[j]
+                lower, upper = self.lower.copy(), self.upper.copy()
+                lower[j] = upper[j] = y[j]
+            y, err = _restore(
+                search, np.clip(y, lower, upper), lower, upper, _UNDAMPED, steps=_FINISH_STEPS, tol=0.1 * tol
+            )
+            if err > tol:
+                break
+            d = float(w @ (y - ref) ** 2)
+            if d < best_d:
+                best, best_d = y, d
+            prev = (x, g, t)
+            if float(np.abs(y - x).max()) < _STEP_TINY:
+                break
+            x = y
+        return best
+
     def smallest_singular_value(self, T: np.ndarray, q: np.ndarray) -> float:
         """Return σ_min of the pose Jacobian J(q) (6, n) [m or 1 per rad]: 0 at a singular configuration."""
         _, J = self._search(T).error_jacobian(np.asarray(q, dtype=float))
@@ -238,6 +316,14 @@ def _restore(
             break
         q, e, J, err = q_new, e_new, J_new, err_new
     return q, err
+
+
+def _tangent(J: np.ndarray) -> np.ndarray | None:
+    """Return the unit null vector t (7,) of J (6, 7), or None where σ_min(J) ≤ 1e-8 σ_max(J)."""
+    _, sv, Vt = np.linalg.svd(J)
+    if not sv[-1] > _SINGULAR_RATIO * sv[0]:
+        return None
+    return Vt[-1]
 
 
 def _weighted_step(J, e, d, w, lb, ub) -> np.ndarray:
