@@ -642,7 +642,7 @@ class NearIK:
         aligned: the iiwa), the configurations with θ2 = θ4 = θ6 = 0 turn the hand M0 = T(0)
         about u only, by Σ_j s_j θ_j (j odd, s_j = ±1 the axis' sense along u). For T within
         :data:`_ALIGNED` of such a turn by c, the seeds are the odd joints φ_j = s_j θ_j
-        nearest ref's with Σ φ_j = c + 2πk (each k within the limits' range of the sum; φ_j =
+        nearest ref's with Σ φ_j = c + 2πk (every k within the limits' range of the sum; φ_j =
         clip(s_j r_j + Δ), Δ by bisection), the even joints 0. The real arm's solutions lie
         ~its deviation from these, and its polish stalls there (a singular root:
         :meth:`Polisher.finish`). Empty for other poses and arms.
@@ -663,10 +663,10 @@ class NearIK:
         hi = np.maximum(sense * self.lower[odd], sense * self.upper[odd])
         r = np.clip(sense * ref[odd], lo, hi)
         out = []
-        for k in (-1, 0, 1):
+        # every turn c + 2πk the odd joints' sum reaches (four ranges of ~2.6π: |k| ≤ 2 on the iiwa)
+        k_lo, k_hi = math.ceil((lo.sum() - c) / (2.0 * math.pi)), math.floor((hi.sum() - c) / (2.0 * math.pi))
+        for k in range(k_lo, k_hi + 1):
             goal = c + 2.0 * math.pi * k
-            if not lo.sum() <= goal <= hi.sum():
-                continue
             a, b = float((lo - r).min()), float((hi - r).max())  # Δ brackets the sum's root
             for _ in range(60):
                 mid = 0.5 * (a + b)

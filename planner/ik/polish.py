@@ -67,6 +67,7 @@ _UNDAMPED = 1e-30  # λ of finish's steps (keeps the box sub-problems strictly c
 _FINISH_STEPS = 40  # most steps of finish
 _WEIGHT_FLOOR = 1e-9  # relative: weights below this times the largest are raised to it
 _SETTLE_ITERS = 12  # most secant / end steps of settle
+_SETTLE_CUTS = 8  # settle's step is cut to a quarter this many times before it stops
 _SETTLE_GAIN = 2e-13  # settle stops where Newton's step would bring q_ref nearer by < half this [rad]
 _SINGULAR_RATIO = 1e-12  # σ_min / σ_max of J below which settle leaves q as it is
 
@@ -245,25 +246,39 @@ class Polisher:
             j = int(np.argmin(reach))
             if reach[j] >= 1.0 and g * g / h <= _SETTLE_GAIN * math.sqrt(best_d):
                 break  # a stationary point to ~1e-13 rad of distance (its decrease g²/h over 2√D)
-            lower, upper = self.lower, self.upper
-            y = x + min(reach[j], 1.0) * step * t
-            if reach[j] < 1.0:  # the arc's end within the step: e = 0 with q_j on its bound
-                y[j] = self.upper[j] if step * t[j] > 0.0 else self.lower[j]
-                lower, upper = self.lower.copy(), self.upper.copy()
-                lower[j] = upper[j] = y[j]
-            y, err = _restore(
-                search, np.clip(y, lower, upper), lower, upper, _UNDAMPED, steps=_FINISH_STEPS, tol=0.1 * tol
-            )
-            if err > tol:
+            y, d = self._settle_step(search, x, step * t, reach[j], j, ref, w, tol)
+            if not d < best_d:
                 break
-            d = float(w @ (y - ref) ** 2)
-            if d < best_d:
-                best, best_d = y, d
+            best, best_d = y, d
             prev = (x, g, t)
             if float(np.abs(y - x).max()) < _STEP_TINY:
                 break
             x = y
         return best
+
+    def _settle_step(self, search, x, dx, reach: float, j: int, ref, w, tol: float):
+        """Return settle's next point and its distance D, (y, D) (D = inf: none within ``tol``).
+
+        The step dx along the curve, to the arc's end when ``reach`` < 1 (joint j then held on
+        its bound), restored onto e = 0; where the restoration misses ``tol`` or does not bring
+        q_ref nearer (the curve bends sharply next to a singular configuration, σ_min(J) ~
+        1e-8 at the iiwa's aligned corner), a quarter of the step, up to 8 times.
+        """
+        for _ in range(_SETTLE_CUTS):
+            lower, upper = self.lower, self.upper
+            y = x + min(reach, 1.0) * dx
+            if reach < 1.0:  # the arc's end within the step: e = 0 with q_j on its bound
+                y[j] = self.upper[j] if dx[j] > 0.0 else self.lower[j]
+                lower, upper = self.lower.copy(), self.upper.copy()
+                lower[j] = upper[j] = y[j]
+            y, err = _restore(
+                search, np.clip(y, lower, upper), lower, upper, _UNDAMPED, steps=_FINISH_STEPS, tol=0.1 * tol
+            )
+            d = float(w @ (y - ref) ** 2)
+            if err <= tol and d < float(w @ (x - ref) ** 2):
+                return y, d
+            dx, reach = 0.25 * dx, 4.0 * reach
+        return x, math.inf
 
     def smallest_singular_value(self, T: np.ndarray, q: np.ndarray) -> float:
         """Return σ_min of the pose Jacobian J(q) (6, n) [m or 1 per rad]: 0 at a singular configuration."""
