@@ -283,8 +283,8 @@ def near_check(arm, ik, case) -> None:
     for j, least in ((1, 0.2), (3, 0.3), (5, 0.2)):
         if abs(q[j]) < least:
             q[j] = math.copysign(least, q[j] if q[j] != 0.0 else 1.0)
-    # 1e-8: NearIK's answer is the local descent's (planner/ik/polish.py) on the real arm, which
-    # stops within ~2e-9 of the constrained minimum with two joints held on limits
+    # 1e-8: NearIK's answer is the local descent's (planner/ik/polish.py) on the real arm, settled
+    # by Newton on the KKT conditions next to a bound (to ~1e-12 there)
     check_nearest(arm, ik, arm.fk(q), q, noise, -math.pi, math.pi, 361, 1e-8)
 
 
@@ -308,6 +308,14 @@ NEAR_FIXED = {
         [2.9668, -2.0942, 0.0, 0.2, -2.2251000000000003, -1.8324249999999997, 0.0],
         [2.9668, -2.0942, 0.0, 0.2, -2.2251000000000003, -1.8224249999999997, 0.0],
     ),
+    # the aligned corner (θ2, θ4, θ6 within 1e-8 of 0) with θ3, θ5, θ7 on their lower limits,
+    # q_ref 0.34 away: was 3.34 rad farther than q (the corner's seed polished elsewhere; the
+    # box corner with those joints held is q)
+    "aligned_three_odd_on_limits": (
+        [1.4527844020862055, 1e-10, -2.9668, 0.0, -2.9668, -1e-08, -3.0541],
+        [1.28597985183224, 0.23425237293483386, -2.9279692229338092, -0.11901063786136627,
+         -2.840948037828547, -0.03676857226445193, -3.0541],
+    ),
 }  # fmt: skip
 
 
@@ -317,10 +325,10 @@ def test_near_at_several_limits(near_case, case):
     near_check(*near_case, case)
 
 
-# open at 300 examples (strict: a pass is to be promoted): with three joints on limits the local
-# descent stops 1.2e-7 short of the constrained minimum, beyond the 1e-8 of near_check
+# with three joints on limits the local descent stopped 1.2e-7 … 2.2e-6 short of the constrained
+# minimum at an arc's end, beyond the 1e-8 of near_check: NearIK now settles such answers
+# (Polisher.settle, Newton on the KKT conditions along the self-motion)
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="open: NearIK's descent with three limits active misses by ~1e-7")
 @SLOW
 @given(case=NEAR_FAMILY)
 def test_near_at_several_limits_many(near_case, case):
@@ -421,6 +429,29 @@ def aligned_check(arm, ik, case) -> None:
 @given(case=aligned_corner())
 def test_near_aligned_corner(near_case, case):
     aligned_check(*near_case, case)
+
+
+# (u, edge, bend, noise) of aligned_corner that failed before issue 18's last round
+ALIGNED_FIXED = {
+    # θ5 on its lower limit, q_ref on the ideal arm's corner family: the descent stopped 1.39e-6
+    # from θ5's bound, 9.3e-7 farther than q (σ_min(J) = 1.8e-8 there: settle's tangent)
+    "wrist_on_limit": ([0.5, 0.5, 0.1875, 0.5, 0.5, 0.5, 0.5], [0, 0, 0, 0, -1, 0, 0], [0.0] * 3,
+                       [0, 0, -0.01, 0, 0, 0, 0.01]),
+    # θ3 on its lower limit: q's odd joints sum to c − 4π, a turn the corner's seeds skipped
+    # (k = −1 … 1): answered 4.07 rad farther than q
+    "second_turn": ([0.125, 0.5, 0.5, 0.5, 0.03125, 0.5, 0.25], [0, 0, -1, 0, 0, 0, 0], [0.0] * 3,
+                    [0.01, 0, 0.01, 0, 0, 0.01, -0.01]),
+    # θ7 on its upper limit, q_ref 0.3 off in θ3: the descent stalled 5.7e-3 rad from θ7's
+    # bound along the wrist's self-motion, 1.1e-4 farther than q (settled when doubtful)
+    "stalled_far": ([0.5, 0.5, 0.375, 0.5, 0.375, 0.5, 0.5], [0, 0, 0, 0, 0, 0, 1], [0.0] * 3,
+                    [0, 0, 0.3, 0, 0, 0, 0]),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(ALIGNED_FIXED))
+def test_near_aligned_fixed_cases(near_case, name):
+    """nearest(fk(q), q_ref) at the aligned corner solves the pose and is no farther than q (1e-8)."""
+    aligned_check(*near_case, tuple(np.array(x, dtype=float) for x in ALIGNED_FIXED[name]))
 
 
 # open at 300 examples (strict: a pass is to be promoted): with θ5 on its limit and q_ref on the

@@ -77,6 +77,7 @@ _WIDEN_GAIN = 32.0  # the widened ideal arm's ranges: this times the deviation m
 _WIDEN_CAP = 0.05  # rad ... up to this
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
+_PIN = 0.3  # rad: an aligned-corner seed's odd joints this near a limit are also tried on it (_pinned)
 _SETTLE_NEAR = 1e-3  # rad: an answer with a joint this near a bound (not on it) is settled (_settled)
 
 
@@ -610,6 +611,12 @@ class NearIK:
             on_limit = (x == self.lower) | (x == self.upper)
             starts = [self._polish(T, x), self._polisher.finish(T, x)]
             starts += [self._polisher.finish(T, x, held=on_limit)] if on_limit.any() else []
+            # the corners of the box next to the seed: its odd joints within _PIN of a limit put
+            # on it and held (the real arm's solutions there are isolated points, which the
+            # corner family's seed, off by its joints' spread, does not polish onto)
+            pinned, near = self._pinned(x)
+            if near.any() and not np.array_equal(near, on_limit):
+                starts.append(self._polisher.finish(T, pinned, held=near))
             for p, err in starts:
                 if err <= _POLISHED_TOL:
                     p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
@@ -617,23 +624,35 @@ class NearIK:
                     if self._passes(T, p[None])[0]:
                         found.append(p)
         if found:
-            return self._settled(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w)
+            return self._settled(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w, doubtful=True)
         return self._numeric(T, ref, w)
 
-    def _settled(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
+    def _settled(
+        self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w, *, doubtful: bool = False
+    ) -> np.ndarray:
         """Return q, or its KKT Newton refinement (:meth:`Polisher.settle`) when that passes and is nearer.
 
-        Only where a joint lies within 1e-3 rad of a bound but not on it: the descent's answer
-        can then stop short of the arc's end (~1e-7 … 1e-6 rad of distance), where its error is
-        linear; elsewhere a stationary point's is quadratic (below 1e-15 rad).
+        Where a joint lies within 1e-3 rad of a bound but not on it, the descent's answer can
+        stop short of the arc's end (~1e-7 … 1e-6 rad of distance), where its error is linear;
+        elsewhere a stationary point's is quadratic (below 1e-15 rad), and q is returned as it
+        is — unless ``doubtful`` (:meth:`_doubtful`: near a singular configuration, where the
+        descent stalls farther, 6e-3 rad from the arc's end at the iiwa's aligned corner).
         """
         gap = np.minimum(q - self.lower, self.upper - q)
-        if not np.any((gap > 0.0) & (gap < _SETTLE_NEAR)):
+        if not doubtful and not np.any((gap > 0.0) & (gap < _SETTLE_NEAR)):
             return q
         p = self._polisher.settle(T, q, ref, weights=w, tol=0.1 * POSE_TOL)
         if _dist(p, ref, w) < _dist(q, ref, w) and self._passes(T, p[None])[0]:
             return p
         return q
+
+    def _pinned(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return (x', near): x, its odd joints within :data:`_PIN` of a limit put on it; near (7,) bool."""
+        lo_gap, hi_gap = x - self.lower, self.upper - x
+        odd = np.arange(7) % 2 == 0
+        near = odd & (np.minimum(lo_gap, hi_gap) <= _PIN)
+        out = np.where(near & (lo_gap <= hi_gap), self.lower, np.where(near, self.upper, x))
+        return out, near
 
     def _aligned_seeds(self, T: np.ndarray, ref: np.ndarray) -> list[np.ndarray]:
         """Return ref projected onto the aligned corner of T's solutions (SRS arms aligned at q = 0).
