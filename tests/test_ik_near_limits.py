@@ -346,6 +346,24 @@ def test_near_fixed_cases(near_case, name):
     assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-9
 
 
+@pytest.mark.xfail(strict=True, reason="open: at the aligned corner no seed reaches q's neighbourhood")
+def test_near_aligned_open_case(near_case):
+    """θ3 on its lower limit at the aligned corner (θ6 = 1e-6), q_ref 0.30 away: answered 0.52 rad farther.
+
+    The corner family's seed (θ5, θ7 turned by ±0.134 about the common axis) stalls 1.4e-10 from
+    the pose (θ6 ≠ 0 breaks the family); no other seed polishes into q's neighbourhood. Found
+    by a seeded run of the aligned_corner family (not among the derandomized 300 examples).
+    """
+    arm, ik = near_case
+    q = np.array([2.5341186880374345, -1e-10, -2.9668, 1e-08, -2.6166979605091116, 1e-06, -2.901647295541025])
+    q_ref = np.array([2.608251874821984, 0.15237786730068745, -2.9668, -0.11423523208262265,
+                      -2.4092905709342256, 0.0075784130033043, -2.961310432723314])  # fmt: skip
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert_solves(arm, T, s)
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-8
+
+
 def assert_solves(arm, T, s) -> None:
     """S is within the limits and reproduces T by the arm's forward kinematics to 1e-12."""
     F = arm.fk(s)
@@ -454,10 +472,9 @@ def test_near_aligned_fixed_cases(near_case, name):
     aligned_check(*near_case, tuple(np.array(x, dtype=float) for x in ALIGNED_FIXED[name]))
 
 
-# open at 300 examples (strict: a pass is to be promoted): with θ5 on its limit and q_ref on the
-# ideal arm's corner family (θ3 − 0.01, θ7 + 0.01) the descent stops 1.4e-6 from q, 9e-7 farther
+# with θ5 on its limit and q_ref on the ideal arm's corner family (θ3 − 0.01, θ7 + 0.01) the
+# descent stopped 1.4e-6 from q, 9e-7 farther (ALIGNED_FIXED: now settled)
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="open: the descent at the aligned corner stops ~1e-6 short")
 @SLOW
 @given(case=aligned_corner())
 def test_near_aligned_corner_many(near_case, case):
