@@ -47,9 +47,9 @@ from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, Planne
 from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
-from planner.trajopt.nlp import HandNLP, hand_nlp, interval_excess, velocity_excess
+from planner.trajopt.nlp import HandNLP, hand_nlp, interval_excess, velocity_excess, via_layout
 from planner.trajopt.qp import qp_solvers, solve_joint_qp
-from planner.trajopt.reduced import ReducedCost, reduced_nlp
+from planner.trajopt.reduced import ReducedCost, reduced_nlp, time_hessian
 from planner.trajopt.transcription import (
     LIMIT_MARGIN,
     RATE_MARGIN,
@@ -380,7 +380,14 @@ def _solve_ipopt(
     rows = {"hull": False, "velocity": vel is not None and _guess_needs_rows(layout, x0, vel)}
     if previous and "rows" in previous:
         rows = dict(previous["rows"])
+    loading = 0.0
+    if pb.via and all(v.t is not None for v in pb.via):  # given times: rows on their own intervals
+        located = tuple(
+            (*sig, locate(float(si), layout.intervals)[0]) for sig, si in zip(signature, s, strict=True)
+        )
+        signature, loading = via_layout(arm, layout, pb.cost, kind, **rows, plain=signature, located=located)
     nlp, build = hand_nlp(arm, layout, pb.cost, kind, **rows, vias=signature)
+    build += loading
     p = nlp.parameters(pb.joint_weight, None if kind == "q" else pb.target)
     warm = _seed_multipliers(pb.seed, layout, nlp, pb.cost, kind) if not pb.via else None
     via_rows = None
@@ -517,6 +524,7 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     free = np.array([v.t is None for v in pb.via])
     seen: dict[bytes, tuple] = {}
     previous: dict = {}  # IPOPT: the guess, then each solve of the search warm-starts the next
+    model = None  # the joint-cost time Hessian at its optimum: the hand cost's search starts with it
     if pb.solver == "ipopt" and pb.seed is None:
         q_last = q_end if end is None else end
         configurations = _ik_configurations(pb)
@@ -529,6 +537,7 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
             start = np.column_stack([*configurations, q_last])
             with contextlib.suppress(_NotReduced, PlannerError):  # then the whole NLP
                 reduced = _solve_reduced(replace(pb, cost="joint"), kind, end, start, s0, free, info)
+                model = reduced[2].pop("time_hessian", None)
                 if pb.cost == "joint":
                     return reduced
                 guess = reduced[0], reduced[4]  # the hand cost starts from the joint-cost optimum
@@ -548,9 +557,18 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
             seen[key] = (out, local)
         return seen[key][0]
 
+    # through fixed configurations, the QP's cost while no inequality binds is the reduced
+    # cost at those configurations: its Hessian in the times gives the search Newton's step
+    held = None
+    if pb.solver != "ipopt" and end is not None and all(v.kind == "q" and v.tol == 0.0 for v in pb.via):
+        held = np.vstack([pb.q0, *(v.value for v in pb.via), end])
+
     def evaluate(s):
         _, _, record, f = solve_at(s)
-        return f, record["via_gradient"]
+        if held is None or record.get("kkt_joints") != pb.arm.n:
+            return f, record["via_gradient"]
+        reduced = ReducedCost(pb.layout, [v.stop for v in pb.via], s)
+        return f, record["via_gradient"], None if reduced.M is None else reduced.hessian(held, free)
 
     if free.any() and pb.solver != "ipopt" and any(r is not None for r in (pb.v_max, pb.a_max, pb.j_max)):
         try:
@@ -559,7 +577,7 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
             s0 = _rate_free_times(pb, end, hull)
     # IPOPT's solves (tol 1e-9) fix the times to ~1e-8 (normalized); the QP's to rounding
     xtol = 1e-8 if pb.solver == "ipopt" else 1e-10
-    s, solves = search(evaluate, s0, free, xtol=xtol) if free.any() else (s0, 1)
+    s, solves = search(evaluate, s0, free, xtol=xtol, model=model) if free.any() else (s0, 1)
     x, mult, record, f = solve_at(s)
     info.update(seen[np.asarray(s, dtype=float).tobytes()][1])
     spent = [out[2] for out, _ in seen.values()]
@@ -569,6 +587,12 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
         record["iterations"] = sum(r["iterations"] for r in spent)
     info["via_solves"] = solves
     return x, mult, record, f, s
+
+
+#: [rad] The largest change of a via configuration the tangent dZ*/ds may predict for the next
+#: solve of a time search (:func:`_solve_reduced`); a larger one (a near-singular KKT matrix)
+#: starts from the last solve's. The benchmark's searches predict at most 0.28 rad (first step).
+_MAX_PREDICTION = 1.0
 
 
 class _NotReduced(Exception):
@@ -592,7 +616,8 @@ def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
     nlp, build = reduced_nlp(arm, tuple(v.signature() for v in pb.via), kind)
     end_target = HandNLP.parameters(0.0, None if kind == "q" else pb.target)
     stops = [v.stop for v in pb.via]
-    state: dict = {"Z": start, "lam": None}
+    # the last solve: its Z, multipliers, times and tangent dZ/ds (the next start is Z + dZ/ds Δs)
+    state: dict = {"Z": start, "lam": None, "s": None, "tangent": None}
     seen: dict[bytes, tuple] = {}
 
     def reduced_at(s):
@@ -601,17 +626,34 @@ def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
             reduced = ReducedCost(layout, stops, s)
             if reduced.M is None:
                 raise _NotReduced
+            Z0 = state["Z"]
+            if state["tangent"] is not None:
+                step = state["tangent"] @ (np.asarray(s) - state["s"])
+                # the first-order prediction, within its linear range (else the last Z)
+                if np.all(np.isfinite(step)) and np.max(np.abs(step), initial=0.0) <= _MAX_PREDICTION:
+                    Z0 = (Z0.ravel(order="F") + step).reshape(Z0.shape[1], Z0.shape[0]).T
             Z, lam, rec = nlp.solve(
-                reduced.M, pb.q0, pb.via, end_target, state["Z"], q_goal=end, multipliers=state["lam"]
+                reduced.M,
+                pb.q0,
+                pb.via,
+                end_target,
+                Z0,
+                q_goal=end,
+                multipliers=state["lam"],
+                kkt=bool(free.any()),
             )
-            state.update(Z=Z, lam=lam)
+            state.update(Z=Z, lam=lam, s=np.array(s, dtype=float), tangent=None)
             Y = np.vstack([pb.q0, Z.T])
-            seen[key] = (Z, reduced.value(Y), reduced.gradient(Y), rec)
+            curvature = None
+            if free.any():
+                with contextlib.suppress(np.linalg.LinAlgError):  # then BFGS's step, from Z
+                    curvature, state["tangent"] = time_hessian(layout, stops, s, Y, rec.pop("kkt"), free)
+            seen[key] = (Z, reduced.value(Y), reduced.gradient(Y), curvature, rec)
         return seen[key]
 
     # the times to 1e-9 (normalized): the cost is stationary there, its error O(1e-18)
-    s, solves = search(lambda s: reduced_at(s)[1:3], s0, free, xtol=1e-9) if free.any() else (s0, 1)
-    Z, f_reduced, _, _ = reduced_at(s)
+    s, solves = search(lambda s: reduced_at(s)[1:4], s0, free, xtol=1e-9) if free.any() else (s0, 1)
+    Z, f_reduced, _, curvature, _ = reduced_at(s)
     if not all(arm.within_limits(z, tol=0.0) for z in Z.T):
         raise _NotReduced
     via = tuple(Via.joint(z, t=v.t, stop=v.stop) for z, v in zip(Z[:, :-1].T, pb.via, strict=True))
@@ -620,8 +662,8 @@ def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
     x, mult, record, f = _solve_qp(joint, lb, ub, bezier_bounds(layout, arm, pb.q0, Z[:, -1]), s)
     if record["kkt_joints"] != arm.n or abs(f - f_reduced) > 1e-9 * max(f, 1.0):
         raise _NotReduced
-    spent = [out[3] for out in seen.values()]
-    record.update(solver="ipopt", status=spent[-1]["status"], build_time=build)
+    spent = [out[4] for out in seen.values()]
+    record.update(solver="ipopt", status=spent[-1]["status"], build_time=build, time_hessian=curvature)
     record["solve_time"] += sum(r["solve_time"] for r in spent)
     record["iterations"] = sum(r["iterations"] for r in spent)
     info["via_solves"] = solves
@@ -902,14 +944,15 @@ def min_jerk(
         put a stop on a knot, t = k T / (K − 1), for the accuracy of the rest of the motion).
         A via at t constrains the exact cubic at t (not the nearest knot). Free times are
         optimized by a nested search over solves at fixed times, each giving the cost's
-        exact gradient in the times from the via rows' multipliers. Configurations go into
-        the joint QP; hand points make the default solver IPOPT. With the joint cost, IPOPT
-        solves the small problem on the via configurations (:mod:`planner.trajopt.reduced`;
-        Newton's method from the last solve within a time search) and the joint QP through
-        them gives the motion, which is the whole NLP's optimum when no inequality binds
-        (``info["kkt_joints"]`` = n; ``status`` that of the last small solve, "newton" for
-        Newton's); otherwise, and for the hand cost, IPOPT solves the whole
-        transcription, started from that joint-cost optimum (or the joint QP through
+        exact gradient in the times from the via rows' multipliers (and, for the joint cost
+        where no inequality binds, its Hessian: Newton's step, :func:`planner.trajopt.via.search`).
+        Configurations go into the joint QP; hand points make the default solver IPOPT. With
+        the joint cost, IPOPT solves the small problem on the via configurations
+        (:mod:`planner.trajopt.reduced`; Newton's method from the last solve within a time
+        search) and the joint QP through them gives the motion, which is the whole NLP's
+        optimum when no inequality binds (``info["kkt_joints"]`` = n; ``status`` that of the
+        last small solve, "newton" for Newton's); otherwise, and for the hand cost, IPOPT
+        solves the whole transcription, started from that joint-cost optimum (or the joint QP through
         numeric-IK configurations of the hand points). The result's
         ``info["via"]`` lists per via point its time t [s], ``free``, ``error`` (max_j |Δq_j|
         [rad] or the hand's distance [m]), ``rot_error`` [rad] (a pose), ``speed`` and
