@@ -78,6 +78,7 @@ _WIDEN_CAP = 0.05  # rad ... up to this
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
 _PIN = 0.3  # rad: an aligned-corner seed's odd joints this near a limit are also tried on it (_pinned)
+_ON_BOUND = 1e-9  # rad: a joint this near its bound is on it (what settle could gain there is less)
 _SETTLE_NEAR = 1e-3  # rad: an answer with a joint this near a bound (not on it) is settled (_settled)
 
 
@@ -632,14 +633,16 @@ class NearIK:
     ) -> np.ndarray:
         """Return q, or its KKT Newton refinement (:meth:`Polisher.settle`) when that passes and is nearer.
 
-        Where a joint lies within 1e-3 rad of a bound but not on it, the descent's answer can
-        stop short of the arc's end (~1e-7 … 1e-6 rad of distance), where its error is linear;
+        Where a joint lies within 1e-9 … 1e-3 rad of a bound, the descent's answer can stop
+        short of the arc's end (~1e-7 … 1e-6 rad of distance), where its error is linear;
         elsewhere a stationary point's is quadratic (below 1e-15 rad), and q is returned as it
-        is — unless ``doubtful`` (:meth:`_doubtful`: near a singular configuration, where the
-        descent stalls farther, 6e-3 rad from the arc's end at the iiwa's aligned corner).
+        is — unless ``doubtful`` and near a singular configuration (:meth:`_singularity` < 1e-2),
+        where the descent stalls farther (6e-3 rad from the arc's end at the iiwa's aligned
+        corner).
         """
         gap = np.minimum(q - self.lower, self.upper - q)
-        if not doubtful and not np.any((gap > 0.0) & (gap < _SETTLE_NEAR)):
+        near = bool(np.any((gap > _ON_BOUND) & (gap < _SETTLE_NEAR)))
+        if not near and not (doubtful and self._singularity(T, q) < _SINGULAR):
             return q
         p = self._polisher.settle(T, q, ref, weights=w, tol=0.1 * POSE_TOL)
         if _dist(p, ref, w) < _dist(q, ref, w) and self._passes(T, p[None])[0]:

@@ -236,17 +236,18 @@ class Polisher:
                 if ds != 0.0 and (g - prev[1]) / ds > 0.0:
                     h = (g - prev[1]) / ds
             step = -g / h
-            at = (x <= self.lower) | (x >= self.upper)
-            # the step along t stops where a joint meets its bound (the arc's end)
-            room = np.where(step * t > 0.0, self.upper - x, self.lower - x)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                reach = np.where((step * t != 0.0) & ~at, room / (step * t), np.inf)
-            if np.any(at & (step * t * np.where(x >= self.upper, 1.0, -1.0) > 0.0)):
+            dx = step * t
+            up, down = x >= self.upper, x <= self.lower
+            if ((up & (dx > 0.0)) | (down & (dx < 0.0))).any():
                 break  # a joint on its bound blocks the descent: its multiplier has its sign
+            # the step along t stops where a joint meets its bound (the arc's end)
+            moving = (dx != 0.0) & ~(up | down)
+            reach = np.full(7, np.inf)
+            reach[moving] = np.where(dx > 0.0, self.upper - x, self.lower - x)[moving] / dx[moving]
             j = int(np.argmin(reach))
             if reach[j] >= 1.0 and g * g / h <= _SETTLE_GAIN * math.sqrt(best_d):
                 break  # a stationary point to ~1e-13 rad of distance (its decrease g²/h over 2√D)
-            y, d = self._settle_step(search, x, step * t, reach[j], j, ref, w, tol)
+            y, d = self._settle_step(search, x, dx, reach[j], j, ref, w, tol)
             if not d < best_d:
                 break
             best, best_d = y, d
