@@ -346,18 +346,33 @@ def test_near_fixed_cases(near_case, name):
     assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-9
 
 
-@pytest.mark.xfail(strict=True, reason="open: at the aligned corner no seed reaches q's neighbourhood")
-def test_near_aligned_open_case(near_case):
-    """θ3 on its lower limit at the aligned corner (θ6 = 1e-6), q_ref 0.30 away: answered 0.52 rad farther.
+# found by seeded runs of the aligned_corner family (not among its derandomized 300 examples)
+ALIGNED_OPEN = {
+    # θ3 on its lower limit, θ6 = 1e-6, q_ref 0.30 away: answered 0.52 rad farther. The corner
+    # family's seed (θ5, θ7 turned by ±0.134 about the common axis) stalls 1.4e-10 from the
+    # pose (θ6 ≠ 0 breaks the family); no other seed polishes into q's neighbourhood
+    "no_seed_near_q": (
+        [2.5341186880374345, -1e-10, -2.9668, 1e-08, -2.6166979605091116, 1e-06, -2.901647295541025],
+        [2.608251874821984, 0.15237786730068745, -2.9668, -0.11423523208262265, -2.4092905709342256,
+         0.0075784130033043, -2.961310432723314],
+    ),
+    # θ1 on its lower limit, σ_min(J) = 1.3e-7: answered 6.6e-7 farther, 4.3e-6 from q along θ5 −
+    # θ7; the self-motion's tangent there needs θ1 below its limit, so settle stops (q, with θ1
+    # on its limit too, is a second root of the nearly singular system with θ1 held)
+    "second_root": (
+        [-2.9668, 1e-12, 2.848461185340245, -1e-10, 2.726500596906372, -1e-08, 1.6827028283623067],
+        [-2.901113725565697, 0.06529242818390701, 2.9668, -0.29762334403159263, 2.9003703367965086,
+         -0.24851484799647064, 1.7861521087362398],
+    ),
+}  # fmt: skip
 
-    The corner family's seed (θ5, θ7 turned by ±0.134 about the common axis) stalls 1.4e-10 from
-    the pose (θ6 ≠ 0 breaks the family); no other seed polishes into q's neighbourhood. Found
-    by a seeded run of the aligned_corner family (not among the derandomized 300 examples).
-    """
+
+@pytest.mark.xfail(strict=True, reason="open: the aligned corner's nearest is not found (ALIGNED_OPEN)")
+@pytest.mark.parametrize("name", sorted(ALIGNED_OPEN))
+def test_near_aligned_open_cases(near_case, name):
+    """nearest(fk(q), q_ref) at the aligned corner is no farther from q_ref than q (1e-8): open."""
     arm, ik = near_case
-    q = np.array([2.5341186880374345, -1e-10, -2.9668, 1e-08, -2.6166979605091116, 1e-06, -2.901647295541025])
-    q_ref = np.array([2.608251874821984, 0.15237786730068745, -2.9668, -0.11423523208262265,
-                      -2.4092905709342256, 0.0075784130033043, -2.961310432723314])  # fmt: skip
+    q, q_ref = (np.array(x) for x in ALIGNED_OPEN[name])
     T = arm.fk(q)
     s = ik.nearest(T, q_ref)
     assert_solves(arm, T, s)
