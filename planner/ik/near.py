@@ -77,6 +77,9 @@ _WIDEN_GAIN = 32.0  # the widened ideal arm's ranges: this times the deviation m
 _WIDEN_CAP = 0.05  # rad ... up to this
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
+_PIN = 0.3  # rad: an aligned-corner seed's odd joints this near a limit are also tried on it (_pinned)
+_ON_BOUND = 1e-9  # rad: a joint this near its bound is on it (what settle could gain there is less)
+_SETTLE_NEAR = 1e-3  # rad: an answer with a joint this near a bound (not on it) is settled (_settled)
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -564,8 +567,8 @@ class NearIK:
             # the local solve from q_ref competes
             local = self._from_ref(T, ref, w)
             if local is not None and _dist(local, ref, w) < _dist(best, ref, w):
-                return local
-            return best
+                return self._settled(T, local, ref, w)
+            return self._settled(T, best, ref, w)
         # the other seeds: the ideal arm's solutions on a grid of its redundancy parameter and at
         # its intervals' ends and middles (near the stretched elbow also at the poses of other
         # elbow angles), the nearest polished, the nearest of those descended
@@ -609,6 +612,12 @@ class NearIK:
             on_limit = (x == self.lower) | (x == self.upper)
             starts = [self._polish(T, x), self._polisher.finish(T, x)]
             starts += [self._polisher.finish(T, x, held=on_limit)] if on_limit.any() else []
+            # the corners of the box next to the seed: its odd joints within _PIN of a limit put
+            # on it and held (the real arm's solutions there are isolated points, which the
+            # corner family's seed, off by its joints' spread, does not polish onto)
+            pinned, near = self._pinned(x)
+            if near.any() and not np.array_equal(near, on_limit):
+                starts.append(self._polisher.finish(T, pinned, held=near))
             for p, err in starts:
                 if err <= _POLISHED_TOL:
                     p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
@@ -616,8 +625,37 @@ class NearIK:
                     if self._passes(T, p[None])[0]:
                         found.append(p)
         if found:
-            return min(found, key=lambda x: _dist(x, ref, w))
+            return self._settled(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w, doubtful=True)
         return self._numeric(T, ref, w)
+
+    def _settled(
+        self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w, *, doubtful: bool = False
+    ) -> np.ndarray:
+        """Return q, or its KKT Newton refinement (:meth:`Polisher.settle`) when that passes and is nearer.
+
+        Where a joint lies within 1e-9 … 1e-3 rad of a bound, the descent's answer can stop
+        short of the arc's end (~1e-7 … 1e-6 rad of distance), where its error is linear;
+        elsewhere a stationary point's is quadratic (below 1e-15 rad), and q is returned as it
+        is — unless ``doubtful`` and near a singular configuration (:meth:`_singularity` < 1e-2),
+        where the descent stalls farther (6e-3 rad from the arc's end at the iiwa's aligned
+        corner).
+        """
+        gap = np.minimum(q - self.lower, self.upper - q)
+        near = bool(np.any((gap > _ON_BOUND) & (gap < _SETTLE_NEAR)))
+        if not near and not (doubtful and self._singularity(T, q) < _SINGULAR):
+            return q
+        p = self._polisher.settle(T, q, ref, weights=w, tol=0.1 * POSE_TOL)
+        if _dist(p, ref, w) < _dist(q, ref, w) and self._passes(T, p[None])[0]:
+            return p
+        return q
+
+    def _pinned(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return (x', near): x, its odd joints within :data:`_PIN` of a limit put on it; near (7,) bool."""
+        lo_gap, hi_gap = x - self.lower, self.upper - x
+        odd = np.arange(7) % 2 == 0
+        near = odd & (np.minimum(lo_gap, hi_gap) <= _PIN)
+        out = np.where(near & (lo_gap <= hi_gap), self.lower, np.where(near, self.upper, x))
+        return out, near
 
     def _aligned_seeds(self, T: np.ndarray, ref: np.ndarray) -> list[np.ndarray]:
         """Return ref projected onto the aligned corner of T's solutions (SRS arms aligned at q = 0).
@@ -626,7 +664,7 @@ class NearIK:
         aligned: the iiwa), the configurations with θ2 = θ4 = θ6 = 0 turn the hand M0 = T(0)
         about u only, by Σ_j s_j θ_j (j odd, s_j = ±1 the axis' sense along u). For T within
         :data:`_ALIGNED` of such a turn by c, the seeds are the odd joints φ_j = s_j θ_j
-        nearest ref's with Σ φ_j = c + 2πk (each k within the limits' range of the sum; φ_j =
+        nearest ref's with Σ φ_j = c + 2πk (every k within the limits' range of the sum; φ_j =
         clip(s_j r_j + Δ), Δ by bisection), the even joints 0. The real arm's solutions lie
         ~its deviation from these, and its polish stalls there (a singular root:
         :meth:`Polisher.finish`). Empty for other poses and arms.
@@ -647,10 +685,10 @@ class NearIK:
         hi = np.maximum(sense * self.lower[odd], sense * self.upper[odd])
         r = np.clip(sense * ref[odd], lo, hi)
         out = []
-        for k in (-1, 0, 1):
+        # every turn c + 2πk the odd joints' sum reaches (four ranges of ~2.6π: |k| ≤ 2 on the iiwa)
+        k_lo, k_hi = math.ceil((lo.sum() - c) / (2.0 * math.pi)), math.floor((hi.sum() - c) / (2.0 * math.pi))
+        for k in range(k_lo, k_hi + 1):
             goal = c + 2.0 * math.pi * k
-            if not lo.sum() <= goal <= hi.sum():
-                continue
             a, b = float((lo - r).min()), float((hi - r).max())  # Δ brackets the sum's root
             for _ in range(60):
                 mid = 0.5 * (a + b)
