@@ -94,8 +94,8 @@ def armar_check(arm, ik, case) -> None:
     q = configuration(arm, u, edge, gap)
     # θ4's lower limit 0 is the stretched arm: exactly there (a family of its own) or ≥ 1e-3 from
     # it. Nearer, θ3 and θ5 are computed to ~4 ε / θ4² only and the feasible θ1 around q can be
-    # ~1e-10 rad wide: with θ2 also at ±90° the seed's θ1 can then be missed by intervals()
-    # (an open case, docs/closed_forms.md "Next to the joint limits"); nearest still finds it
+    # ~1e-10 rad wide: test_armar_shoulder_vertical_near_stretched draws θ4 in [1e-4, 1e-3] with
+    # θ2 at ±90° (below 1e-4 conditioned_tol reaches its cap)
     if 0.0 < q[3] < 1e-3:
         q[3] = 1e-3
     T = arm.fk(q)
@@ -150,16 +150,74 @@ def test_armar_corners_compiled_and_python(arm, ik, name):
         assert np.linalg.norm(solver.nearest(T, q) - q) <= armar_tol(q)
 
 
-@pytest.mark.xfail(strict=True, reason="open: intervals miss the seed's θ1 by 3e-11 (θ4 = 1e-4, θ2 = 90°)")
 def test_armar_open_shoulder_vertical_near_stretched(arm, ik):
     """θ2 on its upper limit 90°, θ3, θ5, θ6 on their lower and θ7 on its upper limit, θ4 = 1e-4.
 
-    The feasible θ1 around q is ~1e-10 wide; intervals() finds [3.3e-11, 6.7e-11] (nearest,
-    which puts its probe θ1 on the grid, returns q).
+    The feasible θ1 around q is ~2e-10 wide, and it used to start at the θ2 = 90° event's
+    computed θ1, 3.3e-11 (the rounding of c = cos(θ1 − ψ) times 1 / sin(acos c) ≈ 5600):
+    intervals() missed q's θ1 = 0. The end is now moved past the event by at most its rounding
+    bound, while the solution stays within half LIMIT_TOL of the limits (to −1.4e-10).
     """
     lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
     q = np.array([0.0, hi[1], lo[2], 1e-4, 0.0, lo[5], hi[6]])
     assert in_intervals(q[0], ik.intervals(arm.fk(q)))
+
+
+@st.composite
+def shoulder_vertical(draw):
+    """Draw (u, edge, gap, noise) with θ2 at ±90° (its limits), θ4 ∈ [1e-4, 1e-3] and more limits.
+
+    θ2 on (or GAPS from) its lower or upper limit, the upper arm vertical; θ4 log-uniform in
+    [1e-4, 1e-3] (the nearly stretched elbow, down to where conditioned_tol reaches its cap);
+    one to three of θ1, θ3, θ5, θ6, θ7 on (or next to) a limit, as in :func:`at_limits`.
+    """
+    u, edge, gap, noise = draw(at_limits(free=(1, 3)))
+    if (edge != 0).sum() > 3:  # at_limits puts two or three; θ2 is one more
+        edge[np.flatnonzero(edge)[0]] = 0
+    edge[1] = draw(st.sampled_from([-1, 1]))
+    u[3] = 10.0 ** draw(st.floats(-4.0, -3.0))  # θ4 itself: its range starts at 0
+    return u, edge, gap, noise
+
+
+def shoulder_vertical_check(arm, ik, case) -> None:
+    """The seed's θ1 is in its branch's intervals, nearest(T, q) is q, nearest(T, q_ref) beats q, a scan."""
+    u, edge, gap, noise = case
+    q = configuration(arm, u, edge, gap)
+    q[3] = u[3]
+    # θ3 ∈ {0, π} is the reach tangency, where the two θ2 branches γ ± δ meet: δ ≈ 0.48 θ4 |sin θ3|
+    # there and acos loses ε / δ, 2e-8 rad at θ3 = 0 (a closed form's own limit, not an
+    # interval's: θ2 on its limit is then computed beyond LIMIT_TOL). |sin θ3| ≥ 0.2 keeps
+    # θ2's error ≤ 2e-11 at θ4 = 1e-4, θ3's and θ5's (÷ θ4) within their conditioned_tol
+    if abs(math.sin(q[2])) < 0.2:
+        k = round(q[2] / math.pi)  # θ3 next to 0 or −π (its limits are not)
+        q[2] = k * math.pi + math.copysign(math.asin(0.2), q[2] - k * math.pi)
+    T = arm.fk(q)
+    Q, ok = ik.solve_batch(T[None], [q[0]])
+    own = [s for s in (0, 1) if ok[0, s] and np.abs(Q[0, s] - q).max() <= armar_tol(q)]
+    assert own, (q.tolist(), Q[0].tolist())
+    assert any(in_intervals(q[0], ik.intervals(T, branch=1 - 2 * s)) for s in own), q.tolist()
+    check_nearest(arm, ik, T, q, noise, arm.lower[0], arm.upper[0], 2001, armar_tol(q))
+
+
+@settings(FAST, max_examples=6)
+@given(case=shoulder_vertical())
+def test_armar_shoulder_vertical_near_stretched(arm, ik, case):
+    shoulder_vertical_check(arm, ik, case)
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=shoulder_vertical())
+def test_armar_shoulder_vertical_near_stretched_many(arm, ik, case):
+    shoulder_vertical_check(arm, ik, case)
+
+
+def test_armar_shoulder_vertical_compiled_and_python(arm):
+    """The C search and the Python reference agree on the intervals of the open case (to 1e-12 rad)."""
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    T = arm.fk(np.array([0.0, hi[1], lo[2], 1e-4, 0.0, lo[5], hi[6]]))
+    fast, slow = (pl.ik.ArmarIK(arm, compiled=c).intervals(T) for c in (True, False))
+    assert len(fast) == len(slow) and np.allclose(fast, slow, rtol=0.0, atol=1e-12), (fast, slow)
 
 
 # -- SRS (the nominal iiwa 14): ψ ------------------------------------------------------------------
@@ -225,8 +283,8 @@ def near_check(arm, ik, case) -> None:
     for j, least in ((1, 0.2), (3, 0.3), (5, 0.2)):
         if abs(q[j]) < least:
             q[j] = math.copysign(least, q[j] if q[j] != 0.0 else 1.0)
-    # 1e-8: NearIK's answer is the local descent's (planner/ik/polish.py) on the real arm, which
-    # stops within ~2e-9 of the constrained minimum with two joints held on limits
+    # 1e-8: NearIK's answer is the local descent's (planner/ik/polish.py) on the real arm, settled
+    # by Newton on the KKT conditions next to a bound (to ~1e-12 there)
     check_nearest(arm, ik, arm.fk(q), q, noise, -math.pi, math.pi, 361, 1e-8)
 
 
@@ -250,6 +308,14 @@ NEAR_FIXED = {
         [2.9668, -2.0942, 0.0, 0.2, -2.2251000000000003, -1.8324249999999997, 0.0],
         [2.9668, -2.0942, 0.0, 0.2, -2.2251000000000003, -1.8224249999999997, 0.0],
     ),
+    # the aligned corner (θ2, θ4, θ6 within 1e-8 of 0) with θ3, θ5, θ7 on their lower limits,
+    # q_ref 0.34 away: was 3.34 rad farther than q (the corner's seed polished elsewhere; the
+    # box corner with those joints held is q)
+    "aligned_three_odd_on_limits": (
+        [1.4527844020862055, 1e-10, -2.9668, 0.0, -2.9668, -1e-08, -3.0541],
+        [1.28597985183224, 0.23425237293483386, -2.9279692229338092, -0.11901063786136627,
+         -2.840948037828547, -0.03676857226445193, -3.0541],
+    ),
 }  # fmt: skip
 
 
@@ -259,10 +325,10 @@ def test_near_at_several_limits(near_case, case):
     near_check(*near_case, case)
 
 
-# open at 300 examples (strict: a pass is to be promoted): with three joints on limits the local
-# descent stops 1.2e-7 short of the constrained minimum, beyond the 1e-8 of near_check
+# with three joints on limits the local descent stopped 1.2e-7 … 2.2e-6 short of the constrained
+# minimum at an arc's end, beyond the 1e-8 of near_check: NearIK now settles such answers
+# (Polisher.settle, Newton on the KKT conditions along the self-motion)
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="open: NearIK's descent with three limits active misses by ~1e-7")
 @SLOW
 @given(case=NEAR_FAMILY)
 def test_near_at_several_limits_many(near_case, case):
@@ -278,6 +344,39 @@ def test_near_fixed_cases(near_case, name):
     s = ik.nearest(T, q_ref)
     assert_solves(arm, T, s)
     assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-9
+
+
+# found by seeded runs of the aligned_corner family (not among its derandomized 300 examples)
+ALIGNED_OPEN = {
+    # θ3 on its lower limit, θ6 = 1e-6, q_ref 0.30 away: answered 0.52 rad farther. The corner
+    # family's seed (θ5, θ7 turned by ±0.134 about the common axis) stalls 1.4e-10 from the
+    # pose (θ6 ≠ 0 breaks the family); no other seed polishes into q's neighbourhood
+    "no_seed_near_q": (
+        [2.5341186880374345, -1e-10, -2.9668, 1e-08, -2.6166979605091116, 1e-06, -2.901647295541025],
+        [2.608251874821984, 0.15237786730068745, -2.9668, -0.11423523208262265, -2.4092905709342256,
+         0.0075784130033043, -2.961310432723314],
+    ),
+    # θ1 on its lower limit, σ_min(J) = 1.3e-7: answered 6.6e-7 farther, 4.3e-6 from q along θ5 −
+    # θ7; the self-motion's tangent there needs θ1 below its limit, so settle stops (q, with θ1
+    # on its limit too, is a second root of the nearly singular system with θ1 held)
+    "second_root": (
+        [-2.9668, 1e-12, 2.848461185340245, -1e-10, 2.726500596906372, -1e-08, 1.6827028283623067],
+        [-2.901113725565697, 0.06529242818390701, 2.9668, -0.29762334403159263, 2.9003703367965086,
+         -0.24851484799647064, 1.7861521087362398],
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.xfail(strict=True, reason="open: the aligned corner's nearest is not found (ALIGNED_OPEN)")
+@pytest.mark.parametrize("name", sorted(ALIGNED_OPEN))
+def test_near_aligned_open_cases(near_case, name):
+    """nearest(fk(q), q_ref) at the aligned corner is no farther from q_ref than q (1e-8): open."""
+    arm, ik = near_case
+    q, q_ref = (np.array(x) for x in ALIGNED_OPEN[name])
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert_solves(arm, T, s)
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-8
 
 
 def assert_solves(arm, T, s) -> None:
@@ -365,10 +464,32 @@ def test_near_aligned_corner(near_case, case):
     aligned_check(*near_case, case)
 
 
-# open at 300 examples (strict: a pass is to be promoted): with θ5 on its limit and q_ref on the
-# ideal arm's corner family (θ3 − 0.01, θ7 + 0.01) the descent stops 1.4e-6 from q, 9e-7 farther
+# (u, edge, bend, noise) of aligned_corner that failed before issue 18's last round
+ALIGNED_FIXED = {
+    # θ5 on its lower limit, q_ref on the ideal arm's corner family: the descent stopped 1.39e-6
+    # from θ5's bound, 9.3e-7 farther than q (σ_min(J) = 1.8e-8 there: settle's tangent)
+    "wrist_on_limit": ([0.5, 0.5, 0.1875, 0.5, 0.5, 0.5, 0.5], [0, 0, 0, 0, -1, 0, 0], [0.0] * 3,
+                       [0, 0, -0.01, 0, 0, 0, 0.01]),
+    # θ3 on its lower limit: q's odd joints sum to c − 4π, a turn the corner's seeds skipped
+    # (k = −1 … 1): answered 4.07 rad farther than q
+    "second_turn": ([0.125, 0.5, 0.5, 0.5, 0.03125, 0.5, 0.25], [0, 0, -1, 0, 0, 0, 0], [0.0] * 3,
+                    [0.01, 0, 0.01, 0, 0, 0.01, -0.01]),
+    # θ7 on its upper limit, q_ref 0.3 off in θ3: the descent stalled 5.7e-3 rad from θ7's
+    # bound along the wrist's self-motion, 1.1e-4 farther than q (settled when doubtful)
+    "stalled_far": ([0.5, 0.5, 0.375, 0.5, 0.375, 0.5, 0.5], [0, 0, 0, 0, 0, 0, 1], [0.0] * 3,
+                    [0, 0, 0.3, 0, 0, 0, 0]),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(ALIGNED_FIXED))
+def test_near_aligned_fixed_cases(near_case, name):
+    """nearest(fk(q), q_ref) at the aligned corner solves the pose and is no farther than q (1e-8)."""
+    aligned_check(*near_case, tuple(np.array(x, dtype=float) for x in ALIGNED_FIXED[name]))
+
+
+# with θ5 on its limit and q_ref on the ideal arm's corner family (θ3 − 0.01, θ7 + 0.01) the
+# descent stopped 1.4e-6 from q, 9e-7 farther (ALIGNED_FIXED: now settled)
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="open: the descent at the aligned corner stops ~1e-6 short")
 @SLOW
 @given(case=aligned_corner())
 def test_near_aligned_corner_many(near_case, case):
@@ -420,3 +541,56 @@ def test_near_seeds_from_the_widened_ideal_arm(near_case):
     with pytest.raises(pl.errors.Unreachable):
         ik.ideal.nearest(T, q)
     assert np.linalg.norm(ik.nearest(T, q) - q) <= 1e-9
+
+
+@settings(FAST, max_examples=6)
+@given(
+    u=st.lists(st.floats(0.1, 0.9), min_size=7, max_size=7),
+    lam=st.lists(st.floats(-0.05, 0.05), min_size=6, max_size=6),
+    sense=st.sampled_from([-1, 1]),
+)
+def test_settle_reaches_the_constrained_minimum_at_an_arc_end(near_case, u, lam, sense):
+    """Q_ref built from the KKT conditions at q (θ7 on a bound): settle from 1e-5 along the arc returns q.
+
+    q has θ7 on its upper (sense 1) or lower limit; q_ref = q + sense · 0.1 e7 + Jᵀλ, so
+    (q − q_ref) = −Jᵀλ − 0.1 sense e7: the gradient lies in the normal space of the
+    solutions plus the bound's outward normal with a positive multiplier, and q is the
+    constrained minimum (the arc end; the first-order term rules).
+    """
+    arm, ik = near_case
+    pol = ik._polisher
+    q = configuration(arm, np.array(u), np.array([0, 0, 0, 0, 0, 0, sense]), np.zeros(7))
+    T = arm.fk(q)
+    _, J = pol._search(T).error_jacobian(q)
+    q_ref = q + 0.1 * sense * np.eye(7)[6] + J.T @ np.array(lam)
+    x, err = pol.polish(T, q - sense * np.eye(7)[6] * 1e-5, hold=6)  # θ7 1e-5 inside: the arc
+    assert err <= 1e-13 and abs(x[6] - q[6]) == pytest.approx(1e-5, rel=1e-6)
+    s = pol.settle(T, x, q_ref, tol=1e-13)
+    assert_solves(arm, T, s)
+    assert np.abs(s - q).max() <= 1e-10, (s - q).tolist()
+
+
+@settings(FAST, max_examples=6)
+@given(
+    u=st.lists(st.floats(0.1, 0.9), min_size=7, max_size=7),
+    lam=st.lists(st.floats(-0.05, 0.05), min_size=6, max_size=6),
+    off=st.floats(-1e-3, 1e-3),
+)
+def test_settle_reaches_an_interior_stationary_point(near_case, u, lam, off):
+    """q_ref = q + Jᵀλ makes q a stationary point of the distance on the self-motion (a minimum for small λ).
+
+    From a solution ~1e-3 away along the curve settle returns q (to 1e-9 rad: the secant on
+    g = tᵀ(x − q_ref), exact to rounding at a simple root), no farther than the start.
+    """
+    arm, ik = near_case
+    pol = ik._polisher
+    q = configuration(arm, np.array(u), np.zeros(7, dtype=int), np.zeros(7))
+    T = arm.fk(q)
+    _, J = pol._search(T).error_jacobian(q)
+    q_ref = q + J.T @ np.array(lam)
+    x, err = pol.polish(T, q + off * np.eye(7)[0], hold=0)  # θ1 moved by off: another point of the curve
+    assert err <= 1e-13
+    s = pol.settle(T, x, q_ref, tol=1e-13)
+    assert_solves(arm, T, s)
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(x - q_ref) + 1e-15
+    assert np.abs(s - q).max() <= 1e-9, (s - q).tolist()
