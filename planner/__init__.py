@@ -1,6 +1,15 @@
-"""planner: optimization-based motion planning of redundant robot arms."""
+"""planner: optimization-based motion planning of redundant robot arms.
 
-from planner import control, export, ik, kinematics, metrics, problems, robots, timing, trajopt, view
+The subpackages and :func:`plan` / :class:`Trajectory` are imported at first use (PEP 562
+module ``__getattr__``), so ``import planner`` costs only the error classes: the command
+line installs its signal handlers before Pinocchio, CasADi and the compiled kernels load.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from planner.errors import (
     InfeasibleProblem,
     InvalidInput,
@@ -11,8 +20,11 @@ from planner.errors import (
     SolverError,
     Unreachable,
 )
-from planner.planning import plan
-from planner.trajectory import Trajectory
+
+if TYPE_CHECKING:
+    from planner import control, export, ik, kinematics, metrics, problems, robots, timing, trajopt, view
+    from planner.planning import plan
+    from planner.trajectory import Trajectory
 
 __all__ = [
     "PlannerError",
@@ -37,3 +49,41 @@ __all__ = [
     "view",
 ]
 __version__ = "0.1.0"
+
+# The names imported at first use: a subpackage, or (module, attribute).
+_LAZY: dict[str, tuple[str, str | None]] = {
+    "Trajectory": ("planner.trajectory", "Trajectory"),
+    "plan": ("planner.planning", "plan"),
+    **{
+        name: (f"planner.{name}", None)
+        for name in (
+            "control",
+            "export",
+            "ik",
+            "kinematics",
+            "metrics",
+            "problems",
+            "robots",
+            "timing",
+            "trajopt",
+            "view",
+        )
+    },
+}
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name of the package at its first use."""
+    try:
+        module, attribute = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'planner' has no attribute {name!r}") from None
+    value = importlib.import_module(module)
+    if attribute is not None:
+        value = getattr(value, attribute)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

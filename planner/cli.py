@@ -45,6 +45,7 @@ import warnings
 
 import numpy as np
 
+from planner._entry import STOP_SIGNALS, interrupted_line
 from planner.errors import InvalidInput, PlannerError, Unreachable
 
 
@@ -689,9 +690,6 @@ def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
-_STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
-
-
 class _Interrupts:
     """SIGINT, SIGTERM and SIGHUP handling for one command: each stops it as Ctrl-C does.
 
@@ -726,11 +724,10 @@ class _Interrupts:
     def report(self) -> tuple[int, str, str]:
         """(exit code 128 + the signal's number, no output, the one line for stderr)."""
         signum = self.signum or signal.SIGINT
-        name = "" if signum == signal.SIGINT else f" ({signal.Signals(signum).name})"
-        return 128 + signum, "", f"planner: interrupted{name}"
+        return 128 + signum, "", interrupted_line(signum)
 
     def __enter__(self):
-        for signum in _STOP_SIGNALS:
+        for signum in STOP_SIGNALS:
             try:
                 self.previous[signum] = signal.signal(signum, self._handler)
             except ValueError:  # not the main thread: leave the handlers alone

@@ -50,7 +50,6 @@ from planner._checks import (
 )
 from planner.collision.bodies import ArmGeometry
 from planner.errors import InvalidInput, SolverError
-from planner.trajectory import Trajectory
 
 __all__ = ["Certificate", "certify", "displacement_weights", "MIN_WINDOW", "MAX_EVALUATIONS"]
 
@@ -286,6 +285,9 @@ def certify(
     SolverError
         ``pair_lower_bounds`` returned something other than E finite numbers.
     """
+    # imported here: planner.trajectory imports the arms, and they import this package
+    from planner.trajectory import Trajectory
+
     arm, _, pairs = _parts(model)
     check_instance(trajectory, "trajectory", Trajectory, "a planner.Trajectory")
     if trajectory.n != arm.n:

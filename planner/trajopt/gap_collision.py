@@ -64,7 +64,7 @@ from planner._checks import (
 )
 from planner._silence import silenced
 from planner.errors import InvalidInput, NotConverged
-from planner.planning.optimize import sample_basis
+from planner.planning import optimize as _optimize  # a module: planning.optimize imports this package
 from planner.results import GapResult, OptimumInfo
 from planner.trajectory import Trajectory
 from planner.trajopt.gap import controller_motion, gap_result
@@ -153,7 +153,7 @@ class HandClearanceQP:
         self.gauss = [_kron(B, n) for B in _bases(knots, gauss)]  # (2N·n, N·n) each
         s = (np.arange(N)[:, None] + np.arange(sub)[None, :] / sub).ravel()[1:] * h
         self.s = np.concatenate([s, [1.0]])
-        self.Phi = sample_basis(knots, self.s)  # (M, N)
+        self.Phi = _optimize.sample_basis(knots, self.s)  # (M, N)
         self.residuals = _residual_function(arm).map(2 * N)
         Gq, Gv, Ga = propagation(knots)
         self.end_q = _kron(Gq[-1:], n)  # q(1) − q_0 = end_q vec(U)
@@ -234,7 +234,7 @@ class HandClearanceQP:
     def add_samples(self, s_new: np.ndarray, u_seed: np.ndarray, raise_by: float) -> None:
         """Add samples with the clearance raised by ``raise_by`` over the seed's (min c)."""
         assert self.floor is not None
-        Phi = sample_basis(self.K, s_new)
+        Phi = _optimize.sample_basis(self.K, s_new)
         Q = self.q0 + Phi @ u_seed.reshape(self.N, self.n)
         d = np.stack([self.model.proxy_distances(np.ascontiguousarray(q))[0] for q in Q])
         self.s, self.Phi = np.concatenate([self.s, s_new]), np.vstack([self.Phi, Phi])
@@ -359,7 +359,7 @@ def _fit(qp: HandClearanceQP, seed: Trajectory) -> np.ndarray:
     """Return vec(U) whose cubic is nearest the seed's samples, from q_0 at rest to seed.q[-1] at rest."""
     n, N = qp.n, qp.N
     s = (seed.t - seed.t[0]) / seed.duration
-    A = _kron(sample_basis(qp.K, s), n)
+    A = _kron(_optimize.sample_basis(qp.K, s), n)
     b = (seed.q - qp.q0).ravel()
     C = np.vstack([qp.end_q, qp.A_rest])
     c = np.concatenate([seed.q[-1] - qp.q0, np.zeros(2 * n)])

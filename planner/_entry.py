@@ -1,0 +1,39 @@
+"""The ``planner`` command's entry point: the stop signals are handled from its first line.
+
+``import planner.cli`` loads NumPy (about 0.2 s), and a command then imports Pinocchio, CasADi
+and the compiled kernels (1–3 s). A SIGINT, SIGTERM or SIGHUP that arrives before
+:class:`planner.cli` installs its own handlers ends the process here with the same one line
+(``planner: interrupted (SIGTERM)``) and exit code 128 + the signal's number that the command
+gives later: nothing has been written yet, so there is nothing to clean up.
+"""
+
+import os
+import signal
+
+#: The signals that stop the command (those the platform has).
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+def interrupted_line(signum: int) -> str:
+    """Return the line for stderr after ``signum``: ``planner: interrupted``, then `` (NAME)`` unless SIGINT."""
+    name = "" if signum == signal.SIGINT else f" ({signal.Signals(signum).name})"
+    return f"planner: interrupted{name}"
+
+
+def _stop_at_start(signum, frame):
+    os.write(2, (interrupted_line(signum) + "\n").encode())
+    os._exit(128 + signum)
+
+
+def install() -> None:
+    """Handle the stop signals by :func:`_stop_at_start` until the command installs its own."""
+    for signum in STOP_SIGNALS:
+        signal.signal(signum, _stop_at_start)
+
+
+def main() -> int:
+    """Run the ``planner`` command (:func:`planner.cli.main`) with the stop signals handled throughout."""
+    install()
+    from planner.cli import main as run
+
+    return run()

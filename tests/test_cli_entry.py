@@ -1,0 +1,99 @@
+"""The ``planner`` command's entry point and the cost of ``import planner``.
+
+A stop signal that arrives while the command is still importing ends it with the command's own
+one line and exit code (128 + the signal's number); ``import planner`` loads none of the heavy
+libraries, so that window is short; and each module imports first on its own (no import cycle
+hidden by the package's import order).
+"""
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from planner._entry import STOP_SIGNALS, interrupted_line
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _python(code: str, *, timeout: float = 120) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    command = [sys.executable, "-c", code]
+    return subprocess.run(command, capture_output=True, text=True, timeout=timeout, env=env)
+
+
+@pytest.mark.parametrize("signum", STOP_SIGNALS, ids=[signal.Signals(s).name for s in STOP_SIGNALS])
+def test_a_stop_signal_before_the_command_starts_gives_its_line_and_code(signum):
+    run = _python(
+        "import os, time, planner._entry as e\n"
+        "e.install()\n"
+        f"os.kill(os.getpid(), {int(signum)})\n"
+        "time.sleep(30)\n"
+    )
+    assert run.returncode == 128 + signum
+    assert run.stdout == ""
+    assert run.stderr == interrupted_line(signum) + "\n"
+
+
+def test_the_line_names_the_signal_unless_it_is_sigint():
+    assert interrupted_line(signal.SIGINT) == "planner: interrupted"
+    assert interrupted_line(signal.SIGTERM) == "planner: interrupted (SIGTERM)"
+
+
+def test_the_entry_point_runs_the_command():
+    run = _python("import sys, planner._entry as e\nsys.argv = ['planner', '--version']\nsys.exit(e.main())")
+    assert run.returncode == 0, run.stderr
+    assert "planner" in run.stdout and run.stderr == ""
+
+
+def test_import_planner_loads_no_heavy_library():
+    heavy = ("numpy", "pinocchio", "casadi", "coal", "osqp", "toppra", "planner.ik", "planner.trajopt")
+    run = _python(f"import sys, planner; print([m for m in {heavy!r} if m in sys.modules])")
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "[]"
+
+
+def test_the_public_names_resolve_at_first_use():
+    run = _python(
+        "import planner\n"
+        "for name in planner.__all__:\n"
+        "    getattr(planner, name)\n"
+        "assert set(planner.__all__) <= set(dir(planner))\n"
+        "try:\n"
+        "    planner.no_such_name\n"
+        "except AttributeError as exc:\n"
+        "    print(exc)\n"
+    )
+    assert run.returncode == 0, run.stderr
+    assert "no_such_name" in run.stdout
+
+
+def _modules() -> list[str]:
+    names = []
+    for path in sorted((ROOT / "planner").rglob("*.py")):
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        if parts[-1] == "__main__":
+            continue
+        names.append(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
+    return names
+
+
+# the modules that an import cycle once broke when imported first (planner.trajectory via the
+# collision certificate, planner.planning via trajopt's collision gap)
+@pytest.mark.parametrize("module", ["planner.trajectory", "planner.planning", "planner.export"])
+def test_a_module_imports_first_on_its_own(module):
+    run = _python(f"import {module}")
+    assert run.returncode == 0, run.stderr
+
+
+@pytest.mark.slow
+def test_every_module_imports_first_on_its_own():
+    failed = {}
+    for module in _modules():
+        run = _python(f"import {module}")
+        if run.returncode != 0:
+            failed[module] = run.stderr.strip().splitlines()[-1]
+    assert not failed, failed
