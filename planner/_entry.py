@@ -15,7 +15,7 @@ STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
 
 
 def interrupted_line(signum: int) -> str:
-    """Return the line for stderr after ``signum``: ``planner: interrupted``, then `` (NAME)`` unless SIGINT."""
+    """Return the stderr line after ``signum``: ``planner: interrupted``, and `` (NAME)`` unless SIGINT."""
     name = "" if signum == signal.SIGINT else f" ({signal.Signals(signum).name})"
     return f"planner: interrupted{name}"
 
