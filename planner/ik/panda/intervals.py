@@ -79,6 +79,7 @@ from planner.ik.panda.closed_form import (
     elbow_g,
     joint_margins,
 )
+from planner.ik.panda.correction import corrected
 from planner.ik.panda.structure import PandaParams
 
 __all__ = ["Scan", "scan", "margin", "merge_intervals", "N_GRID", "SKIP", "reach_events"]
@@ -138,9 +139,15 @@ def margin(p: PandaParams, q: np.ndarray, m_reach: np.ndarray, m_psi: np.ndarray
 
 
 def evaluate(p: PandaParams, R7, P7, t) -> tuple[np.ndarray, np.ndarray]:
-    """Return (q (n, 8, 7), M (n, 8)) at q7 = t (n,) by :func:`branches` and :func:`margin`."""
+    """Return (q (n, 8, 7), M (n, 8)) at q7 = t (n,) by :func:`branches` and :func:`margin`.
+
+    On a rounded arm the rows next to a limit are corrected onto it (:mod:`.correction`).
+    """
     q, mr, mp = branches(p, R7, P7, t)
-    return q, margin(p, q, mr, mp)
+    M = margin(p, q, mr, mp)
+    if p.chain is None:
+        return q, M
+    return corrected(p, R7, P7, q, M, lambda i, b, x: margin(p, x, mr[i, b], mp[i, b]))
 
 
 def reach_events(p: PandaParams, R7: np.ndarray, P7: np.ndarray, *, elbow: bool = False) -> np.ndarray:

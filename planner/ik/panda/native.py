@@ -39,6 +39,7 @@ import numpy as np
 
 from planner._native import compile_enabled, load_library
 from planner.ik.panda import closed_form as cf
+from planner.ik.panda import correction
 from planner.ik.panda import intervals as ivl
 from planner.ik.panda.structure import PandaParams
 
@@ -86,7 +87,8 @@ def parameters(p: PandaParams, arm, tol: tuple[float, float, float]) -> np.ndarr
 
     It holds the lengths, K, R4, φ4, the limits, tolerances and search constants, joint 1's
     placement, the tip frame, the arm's seven joint placements and tip placement, and
-    ``tol`` = (fk_tol, gain_p, gain_r).
+    ``tol`` = (fk_tol, gain_p, gain_r), and whether the arm is rounded (``p.chain``: its rows
+    next to a limit are corrected onto it, :mod:`.correction`) with the band of that correction.
     """
     K, R4, phi4 = cf.constants(p)
     values = [p.d3, p.a4, p.a5, p.d5, p.a7, K, R4, phi4, *p.lower, *p.upper]
@@ -99,7 +101,7 @@ def parameters(p: PandaParams, arm, tol: tuple[float, float, float]) -> np.ndarr
     values += [cf.CONTINUUM, ivl._NEAR_POLE, ivl._POLE_STEP, ivl._POLE_ITERS, ivl._POLE_FAR, ivl._POLE_MIN]
     elbow = float(bool(p.elbow_singular))
     values += [cf.ELBOW_CONTINUUM, elbow, cf._FREE_GRID, cf._FREE_ITERS, ivl._NEAR_ELBOW, cf.SNAP]
-    values += [ivl._RATE_SAFETY, ivl._DISTINCT]
+    values += [ivl._RATE_SAFETY, ivl._DISTINCT, float(p.chain is not None), correction.BAND]
     return np.ascontiguousarray(values, dtype=float)
 
 

@@ -53,7 +53,9 @@
 #define PRM_SNAP 158
 #define PRM_RATE 159
 #define PRM_DISTINCT 160
-#define PRM_SIZE 161
+#define PRM_INEXACT 161
+#define PRM_BAND 162
+#define PRM_SIZE 163
 
 static const double TWO_PI = 6.283185307179586;
 static const double PI = 3.141592653589793;
@@ -233,6 +235,115 @@ static double free_psi(const double *prm, const Pose *P, const Elbow *E, int is)
     return 0.5 * (a + b);
 }
 
+/* ---------------------------------------------------------------- the real arm (correction.py) */
+
+/* the error e (6: position [m], rotation vector [rad]) of the real chain at x (7) against the
+ * pose P (both in the shoulder frame: joint 1's placement is the identity there) and its
+ * Jacobian J (6 × 6) in q1…q6 at fixed q7 (columns z_j × (p − o_j), z_j) */
+static void chain_error(const double *prm, const Pose *P, const double *x, double e[6], double J[6][6]) {
+    double A[3][4] = {{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}}, N[3][4], z[6][3], o[6][3], F[3][4];
+    for (int j = 0; j < 7; j++) {
+        if (j > 0) { /* A = A · placement_j */
+            const double *Pj = prm + PRM_PLACE + 12 * j;
+            for (int r = 0; r < 3; r++)
+                for (int c = 0; c < 4; c++)
+                    N[r][c] = A[r][0] * Pj[c] + A[r][1] * Pj[4 + c] + A[r][2] * Pj[8 + c] + (c == 3 ? A[r][3] : 0.0);
+            memcpy(A, N, sizeof(A));
+        }
+        if (j < 6)
+            for (int r = 0; r < 3; r++) z[j][r] = A[r][2], o[j][r] = A[r][3];
+        double c = cos(x[j]), s = sin(x[j]); /* A = A · Rz(q_j) */
+        for (int r = 0; r < 3; r++) {
+            double u = A[r][0], v = A[r][1];
+            A[r][0] = c * u + s * v;
+            A[r][1] = -s * u + c * v;
+        }
+    }
+    const double *Tp = prm + PRM_TIP;
+    for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 4; c++)
+            F[r][c] = A[r][0] * Tp[c] + A[r][1] * Tp[4 + c] + A[r][2] * Tp[8 + c] + (c == 3 ? A[r][3] : 0.0);
+    /* the target: R = [x7 y7 z7] Rz(φ), p = P7 + d_t z7 (closed_form.flange inverted) */
+    double cf = cos(prm[PRM_TIP_ANGLE]), sf = sin(prm[PRM_TIP_ANGLE]), R[3][3], w[3] = {0, 0, 0};
+    for (int r = 0; r < 3; r++) {
+        R[r][0] = cf * P->x7[r] + sf * P->y7[r];
+        R[r][1] = -sf * P->x7[r] + cf * P->y7[r];
+        R[r][2] = P->z7[r];
+        e[r] = P->P7[r] + prm[PRM_TIP_OFFSET] * P->z7[r] - F[r][3];
+    }
+    for (int k = 0; k < 3; k++) { /* ½ Σ_k F_k × R_k */
+        double fk_[3] = {F[0][k], F[1][k], F[2][k]}, rk[3] = {R[0][k], R[1][k], R[2][k]}, cr[3];
+        cross(fk_, rk, cr);
+        for (int r = 0; r < 3; r++) w[r] += 0.5 * cr[r];
+    }
+    for (int r = 0; r < 3; r++) e[3 + r] = w[r];
+    for (int j = 0; j < 6; j++) {
+        double d[3] = {F[0][3] - o[j][0], F[1][3] - o[j][1], F[2][3] - o[j][2]}, v[3];
+        cross(z[j], d, v);
+        for (int r = 0; r < 3; r++) J[r][j] = v[r], J[3 + r][j] = z[j][r];
+    }
+}
+
+/* solve J d = e (6 × 6) by Gaussian elimination with partial pivoting; 0 when a pivot is 0 */
+static int solve6(double J[6][6], double e[6], double d[6]) {
+    for (int c = 0; c < 6; c++) {
+        int p = c;
+        for (int r = c + 1; r < 6; r++)
+            if (fabs(J[r][c]) > fabs(J[p][c])) p = r;
+        if (!(fabs(J[p][c]) > 0.0)) return 0;
+        if (p != c) {
+            for (int k = 0; k < 6; k++) {
+                double tmp = J[c][k];
+                J[c][k] = J[p][k];
+                J[p][k] = tmp;
+            }
+            double tmp = e[c];
+            e[c] = e[p];
+            e[p] = tmp;
+        }
+        for (int r = c + 1; r < 6; r++) {
+            double f = J[r][c] / J[c][c];
+            for (int k = c; k < 6; k++) J[r][k] -= f * J[c][k];
+            e[r] -= f * e[c];
+        }
+    }
+    for (int c = 5; c >= 0; c--) {
+        double s = e[c];
+        for (int k = c + 1; k < 6; k++) s -= J[c][k] * d[k];
+        d[c] = s / J[c][c];
+    }
+    return 1;
+}
+
+static double norm6(const double e[6]) {
+    double s = 0.0;
+    for (int k = 0; k < 6; k++) s += e[k] * e[k];
+    return sqrt(s);
+}
+
+/* correction.corrected for one row q (7) of margin M: two Newton steps of q1…q6 onto the
+ * real arm at fixed q7; kept when finite, within the band of the ideal row and with an error
+ * no larger than the ideal row's; the margin then min(t_reach, t_psi, δ_j of the new row) */
+static double corrected(const double *prm, const Pose *P, double *q, double t_reach, double t_psi, double M) {
+    double x[7], e[6], J[6][6], d[6], band = prm[PRM_BAND];
+    memcpy(x, q, sizeof(x));
+    chain_error(prm, P, x, e, J);
+    double e0 = norm6(e);
+    for (int it = 0; it < 2; it++) {
+        if (it > 0) chain_error(prm, P, x, e, J);
+        if (!solve6(J, e, d)) return M;
+        for (int j = 0; j < 6; j++) x[j] += d[j];
+    }
+    chain_error(prm, P, x, e, J);
+    double dev = 0.0;
+    for (int j = 0; j < 6; j++) dev = dmax(dev, fabs(x[j] - q[j]));
+    if (!(dev <= band) || !(norm6(e) <= e0)) return M;
+    memcpy(q, x, sizeof(x));
+    double m = dmin(t_reach, t_psi);
+    for (int j = 0; j < 6; j++) m = dmin(m, jmargin(prm, j, x[j]));
+    return m;
+}
+
 /* The eight branches at q7 = t (closed_form.branches) and their margins M_b
  * (intervals.margin): the terms reach, q4, ψ, q2, q6, q5, q1, q3 are taken in that order
  * and M_b is the smallest of those up to the first below −skip (an upper bound of the
@@ -377,6 +488,8 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
                     st = terms[k] < skip;
                 }
                 M[b] = isnan(mm) ? -INFINITY : mm;
+                if (prm[PRM_INEXACT] > 0.0 && fabs(M[b]) < prm[PRM_BAND]) /* a rounded arm */
+                    M[b] = corrected(prm, P, qb, t_reach, t_psi, M[b]);
             }
         }
     }

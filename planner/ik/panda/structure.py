@@ -27,9 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PandaParams", "recognize", "STRUCTURE_TOL"]
+__all__ = ["PandaParams", "recognize", "STRUCTURE_TOL", "EXACT_TOL"]
 
 STRUCTURE_TOL = 1e-9  # m and rad: a placement matches the structure within this
+EXACT_TOL = 1e-13  # m and rad: a placement this close to the structure is on it (else PandaParams.chain)
 
 _ALPHA = (-0.5 * math.pi, 0.5 * math.pi, 0.5 * math.pi, -0.5 * math.pi, 0.5 * math.pi, 0.5 * math.pi)
 # which of (a_j, d_j), j = 2..7, must vanish
@@ -43,7 +44,10 @@ class PandaParams:
 
     ``base`` (4, 4) is joint 1's placement (the shoulder frame in the base frame);
     ``tip_angle`` φ and ``tip_offset`` d_t give the tip frame Rz(φ) · Tz(d_t) after joint 7;
-    ``lower``, ``upper`` (7,) are the joint limits.
+    ``lower``, ``upper`` (7,) are the joint limits. ``chain`` (7, 4, 4) holds the placements
+    of joints 2 … 7 and the tip as the arm has them when one is more than ``EXACT_TOL`` off the
+    ideal structure (a URDF with rounded constants; :mod:`planner.ik.panda.correction`), else
+    None.
     """
 
     base: np.ndarray
@@ -56,6 +60,7 @@ class PandaParams:
     tip_offset: float
     lower: np.ndarray
     upper: np.ndarray
+    chain: np.ndarray | None = None
 
     @property
     def elbow_singular(self) -> tuple[float, ...]:
@@ -127,7 +132,7 @@ def _read(arm) -> tuple[PandaParams | None, str | None]:
     for j, joint in enumerate(joints):
         if not joint.revolute or np.abs(np.asarray(joint.axis) - [0.0, 0.0, 1.0]).max() > STRUCTURE_TOL:
             return None, f"joint {j + 1} is not a revolute joint about its frame's z axis"
-    lengths = []
+    lengths, off = [], 0.0  # off: the largest entry of a placement off the ideal structure
     for j in range(1, 7):
         ad = _dh_lengths(np.asarray(joints[j].placement), _ALPHA[j - 1])
         if ad is None:
@@ -139,6 +144,8 @@ def _read(arm) -> tuple[PandaParams | None, str | None]:
         if _ZERO_A[j - 1] and abs(a) > STRUCTURE_TOL or _ZERO_D[j - 1] and abs(d) > STRUCTURE_TOL:
             return None, f"joint {j + 1}'s offset (a = {a:.6g}, d = {d:.6g} m) is unlike the Panda's"
         lengths.append((a, d))
+        ideal = _rot_x(_ALPHA[j - 1]), [a if not _ZERO_A[j - 1] else 0.0, 0.0, 0.0]
+        off = max(off, _off(np.asarray(joints[j].placement), *ideal, d if not _ZERO_D[j - 1] else 0.0))
     d3, a4, a5, d5, a7 = lengths[1][1], lengths[2][0], lengths[3][0], lengths[3][1], lengths[5][0]
     if not abs(d5) > math.hypot(d3, a4) + 1e-6 or a7 == 0.0:
         return None, (
@@ -155,6 +162,7 @@ def _read(arm) -> tuple[PandaParams | None, str | None]:
             "the tip frame is not a turn about the flange (joint 7) z axis and a shift along it; "
             f"its placement after joint 7 is {np.round(tip, 6).tolist()}"
         )
+    off = max(off, _off(tip, Rz, [0.0, 0.0, 0.0], float(t[2])))
     lower, upper = np.array(arm.lower, dtype=float), np.array(arm.upper, dtype=float)
     if np.any(upper - lower >= 2.0 * math.pi):
         return None, "a joint range spans a full turn or more (the closed form wraps angles into one turn)"
@@ -169,5 +177,14 @@ def _read(arm) -> tuple[PandaParams | None, str | None]:
         tip_offset=float(t[2]),
         lower=lower,
         upper=upper,
+        chain=None if off <= EXACT_TOL else np.array([joints[j].placement for j in range(1, 7)] + [tip]),
     )
     return params, None
+
+
+def _off(M: np.ndarray, R: np.ndarray, a: list[float], d: float) -> float:
+    """Return max |M − R · Tx(a) · Tz(d)| over the 3 × 4 block (R the ideal rotation, a = (a, 0, 0))."""
+    ideal = np.eye(4)
+    ideal[:3, :3] = R
+    ideal[:3, 3] = R @ (np.array(a) + [0.0, 0.0, d])
+    return float(np.abs(np.asarray(M, dtype=float)[:3] - ideal[:3]).max())
