@@ -25,13 +25,14 @@ search, stopping at 1e-10 rad, stepped over, and two grid points 4e-16 rad apart
 nearest's local-minimum test a rounding (a 1.4e-4 farther answer).
 """
 
+import math
 import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import dense_min, derandomized, robot_urdf
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import planner as pl
@@ -194,17 +195,77 @@ def test_found_on_the_rounded_text(tmp_path, name):
     assert np.linalg.norm(ik.nearest(ik.arm.fk(q), q) - q) <= 1e-10
 
 
-@pytest.mark.xfail(strict=True, reason="open: intervals on the rounded text, q2, q5 1e-10 from limits")
-def test_open_own_q7_with_q2_and_q5_at_limits(tmp_path):
-    """On pybullet's text, FOUND_ROUNDED["q2_q5_at_limits"]: intervals leave out q's own q7 = 0.
+def test_own_q7_with_q2_and_q5_at_limits(tmp_path):
+    """On pybullet's text, FOUND_ROUNDED["q2_q5_at_limits"]: q's own q7 = 0 is in the intervals.
 
-    q2 1e-10 inside its upper limit, q5 1e-11 inside its lower: ``intervals`` is
-    [(−0.10130, −0.10114)] and ``solve(T, 0)`` is empty (the closed form of the ideal arm
-    puts a joint over its limit by more than LIMIT_TOL); nearest finds q by the local solve.
+    q2 1e-10 inside its upper limit, q5 1e-11 inside its lower: the closed form of the ideal
+    arm put q5 3.7e-10 over its limit at q7 = 0, so ``intervals`` was [(−0.10130, −0.10114)]
+    and ``solve(T, 0)`` empty; the row corrected onto the real arm (:mod:`.correction`) is q.
     """
     ik = _pybullet_ik(tmp_path)
     q = seed_configuration(ik, *(np.array(x, dtype=float) for x in FOUND_ROUNDED["q2_q5_at_limits"][:3]))
-    assert any(lo - 1e-9 <= q[6] <= hi + 1e-9 for lo, hi in ik.intervals(ik.arm.fk(q)))
+    check_own_q7(ik, q, reference=True)
+
+
+@st.composite
+def rounded_limit_seeds(draw):
+    """Draw (u (7,), side (7,), gap (7,)): three of q1 … q6 within 10^[−12, −10] rad of a limit.
+
+    u ∈ [0.02, 0.98]⁷ the position in each range (see :func:`seed_configuration`), side ±1 for
+    the joints next to a limit (0 for the others), gap [rad] their distance inside it. Seeds
+    next to the continua (|sin q2| < 1e-3, |q4| < 1e-2) are left out: there the closed form
+    is ill-conditioned and :func:`check_continuum` holds.
+    """
+    u = np.array(draw(st.lists(st.floats(0.02, 0.98), min_size=7, max_size=7)))
+    joints = draw(st.lists(st.integers(0, 5), min_size=3, max_size=3, unique=True))
+    side = np.zeros(7, dtype=int)
+    side[joints] = draw(st.lists(st.sampled_from([-1, 1]), min_size=len(joints), max_size=len(joints)))
+    gap = 10.0 ** np.array(draw(st.lists(st.floats(-12.0, -10.0), min_size=7, max_size=7)))
+    return u, side, gap
+
+
+@settings(FAST, max_examples=150)
+@given(case=rounded_limit_seeds())
+def test_own_q7_next_to_limits_on_the_rounded_text(pybullet_ik, case):
+    """On pybullet's text, three joints within 1e-12 … 1e-10 of their limits: q's own q7 is feasible.
+
+    The ideal arm's rows are ~1e-10 off the real arm's there (rounded constants), more than
+    such a joint's distance to its limit (before the correction, 1 in 20 of these seeds lost q
+    at its own q7): :func:`check_own_q7`, compiled and NumPy.
+    """
+    ik = pybullet_ik
+    q = seed_configuration(ik, *case)
+    assume(abs(math.sin(q[1])) >= 1e-3 and abs(q[3]) >= 1e-2)
+    check_own_q7(ik, q)
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=rounded_limit_seeds())
+def test_own_q7_next_to_limits_on_the_rounded_text_many(pybullet_ik, case):
+    """:func:`test_own_q7_next_to_limits_on_the_rounded_text` with the NumPy reference's intervals too."""
+    q = seed_configuration(pybullet_ik, *case)
+    assume(abs(math.sin(q[1])) >= 1e-3 and abs(q[3]) >= 1e-2)
+    check_own_q7(pybullet_ik, q, reference=True)
+
+
+def check_own_q7(ik, q, *, reference: bool = False) -> None:
+    """Check q's own q7 in ``intervals(fk(q))`` and q among ``solve(fk(q), q7)`` (to 1e-8 rad).
+
+    Compiled and by the NumPy reference's ``solve``; with ``reference`` also the reference's
+    intervals, which must equal the compiled ones (ends to 1e-9 rad).
+    """
+    T = ik.arm.fk(q)
+    ivs = ik.intervals(T)
+    assert any(lo - 1e-9 <= q[6] <= hi + 1e-9 for lo, hi in ivs), ("own q7 left out", q.tolist(), ivs)
+    for solver in (ik, ik.reference()):
+        rows = solver.solve(T, q[6])
+        assert rows.size and np.abs(rows - q).max(axis=1).min() <= 1e-8, ("q not solved", q.tolist(), rows)
+    if reference:
+        ref = ik.reference().intervals(T)
+        assert any(lo - 1e-9 <= q[6] <= hi + 1e-9 for lo, hi in ref), ("own q7 left out", q.tolist(), ref)
+        a, b = np.array(ivs), np.array(ref)
+        assert a.shape == b.shape and np.abs(a - b).max() <= 1e-9, (ivs, ref)
 
 
 @st.composite
@@ -259,18 +320,23 @@ def test_nearest_at_the_continua_on_the_rounded_text_many(pybullet_ik, case):
     test_nearest_at_the_continua_on_the_rounded_text.hypothesis.inner_test(pybullet_ik, case)
 
 
-# both continua at once (q2 = 0, q4 = −1e-6), q_ref off q by 0.01 in some joints: the local
-# descent stalls where the two meet (found by the strategy; measured: nearest's distance to
-# q_ref 0.014141459 against the numeric solve's 0.014141293, and 0.017366 against q's 0.017321)
+# both continua at once (q2 = 0, q4 = −1e-6), q_ref off q by 0.01 in some joints (found by the
+# strategy): nearest's distance to q_ref was 0.014141459 against the numeric solve's
+# 0.014141293 (the descent stopped at a pose error of 5e-13, the numeric solve at 1e-12), and
+# 0.017366 against q's 0.017321 (the descent left q1 + q3 split 1.8e-3 apart)
 BOTH_CONTINUA = {
     "q5_q7_off": ([0.0, 0.0, 0.0, -1e-6, -1.44865, 1.8675, 0.0], [0, 0, 0, 0, 0.01, 0, 0.01]),
     "q2_q5_q7_off": ([0.0, 0.0, 0.0, -1e-6, -1.44865, 1.8675, 0.0], [0, 0.01, 0, 0, 0.01, 0, 0.01]),
 }  # fmt: skip
 
 
-@pytest.mark.xfail(strict=True, reason="open: both continua at once (q2 = 0, q4 = −1e-6) with q_ref off q")
 @pytest.mark.parametrize("name", sorted(BOTH_CONTINUA))
-def test_open_both_continua_with_noise(pybullet_ik, name):
+def test_both_continua_with_noise(pybullet_ik, name):
+    """On pybullet's text, q2 = 0 and q4 = −1e-6 at once, q_ref off q: :func:`check_continuum`.
+
+    The local solve re-splits q1 + q3 nearest to q_ref and descends to the pose error of the
+    numeric solve (:mod:`planner.ik.panda.continuum`).
+    """
     q, noise = (np.array(x) for x in BOTH_CONTINUA[name])
     check_continuum(pybullet_ik, q, np.clip(q + noise, pybullet_ik.lower, pybullet_ik.upper))
 

@@ -17,6 +17,15 @@ is also sought locally on the arm's own kinematics (:class:`planner.ik.polish.Po
   locally nearest one;
 * from the closed form's answer: the same polish and descent (its accuracy to 1e-12).
 
+On the shoulder's continuum (|sin q2| < SINGULAR_SPLIT) the descent leaves the split of
+q1 + q3 where it stalls (the two columns of J are equal there: the split is free to first
+order, and nothing pulls it to q_ref): each result is re-split nearest to q_ref (PandaIK's
+``_split``, kept where it passes the check) and descended again. Both at once (q2 = 0 and q4
+next to q4*: the axes of joints 1, 3 and 5 nearly on one line), a pose error τ buys a
+distance ~τ / |q4 − q4*| along the nearly free turn q1 + q3 against q5: the descents stop at
+‖e‖ ≤ :data:`DESCENT_TOL` = 1e-12, the tightest tolerance of ``solve_numeric``, so that the
+two answer the same problem.
+
 Each result is a candidate only when it passes the solver's answer check (within the
 limits, T(q) reproduces T* by forward kinematics): the nearest of the candidates and the
 closed form's answer is returned. It runs when q_ref or the answer has |sin q2| <
@@ -31,14 +40,16 @@ from operator import sub
 
 import numpy as np
 
+from planner.ik.panda.closed_form import SINGULAR_SPLIT
 from planner.ik.polish import Polisher
 
-__all__ = ["NEAR_CONTINUUM", "NEAR_LIMIT", "NEAR_SHOULDER", "ContinuumRefiner"]
+__all__ = ["DESCENT_TOL", "NEAR_CONTINUUM", "NEAR_LIMIT", "NEAR_SHOULDER", "ContinuumRefiner"]
 
 NEAR_CONTINUUM = 1e-2  # rad: |q4 − q4*| of q_ref or of the answer below this: the local solve runs
 NEAR_SHOULDER = 1e-3  # |sin q2| of q_ref or of the answer below this: the local solve runs
 NEAR_LIMIT = 1e-6  # rad: a joint of q_ref or of the answer this close to a limit: the local solve runs
-_POLISHED_TOL = 5e-13  # ‖e‖ [m, rad] a polished start must reach before its descent
+_POLISHED_TOL = 5e-13  # ‖e‖ [m, rad] a polished start must reach before its descent (< DESCENT_TOL)
+DESCENT_TOL = 1e-12  # ‖e‖ [m, rad] the descent keeps (planner.ik.solve_numeric's tightest tol)
 _PATIENCE = 20  # Newton iterations without halving ‖e‖ before a polish stops (slow at a singularity)
 
 
@@ -55,13 +66,18 @@ class ContinuumRefiner:
         The q4 values [rad] of the elbow's continuum (``PandaParams.elbow_singular``).
     passes : callable
         The solver's answer check: (Ts (N, 4, 4), Q (N, k, 7)) → (N, k) bool.
+    split : callable
+        The solver's re-split of singular shoulders: (rows (k, 7), q_ref, T, wts) → rows
+        (PandaIK._split: q1 + q3 split nearest to q_ref where |sin q2| < SINGULAR_SPLIT and
+        the split row passes the check).
     """
 
-    def __init__(self, arm, lower: np.ndarray, upper: np.ndarray, elbow: tuple[float, ...], passes):
+    def __init__(self, arm, lower: np.ndarray, upper: np.ndarray, elbow: tuple[float, ...], passes, split):
         self._elbow = tuple(float(e) for e in elbow)
         self.lower, self.upper = lower, upper
         self._lower, self._upper = lower.tolist(), upper.tolist()  # Python floats for runs()
         self._passes = passes
+        self._split = split
         self._arm = arm
         self._polisher: Polisher | None = None  # built at the first local solve
 
@@ -98,12 +114,23 @@ class ContinuumRefiner:
         return best
 
     def _local(self, T: np.ndarray, start: np.ndarray, q_ref: np.ndarray, wts) -> np.ndarray | None:
-        """Return Newton from start onto T, descended toward q_ref, when it passes the check; else None."""
+        """Return Newton from start onto T, descended toward q_ref, when it passes the check; else None.
+
+        A result on the shoulder's continuum is re-split nearest to q_ref and descended again
+        (module docstring).
+        """
         if self._polisher is None:
             self._polisher = Polisher(self._arm.with_limits(lower=self.lower, upper=self.upper))
         r, err = self._polisher.polish(T, start, patience=_PATIENCE)
         if not err <= _POLISHED_TOL:
             return None
-        r = self._polisher.descend(T, r, q_ref, weights=wts, tol=max(_POLISHED_TOL, 1.001 * err))
-        r = np.clip(r, self.lower, self.upper)
+        r = self._descend(T, r, q_ref, wts)
+        if abs(math.sin(r[1])) < SINGULAR_SPLIT:
+            r = self._descend(T, self._split(r[None].copy(), q_ref, T, wts)[0], q_ref, wts)
         return r if self._passes(T[None], r[None, None])[0, 0] else None
+
+    def _descend(self, T: np.ndarray, r: np.ndarray, q_ref: np.ndarray, wts) -> np.ndarray:
+        """Return the descent from the solution r toward q_ref (to ‖e‖ ≤ DESCENT_TOL), clipped."""
+        assert self._polisher is not None  # built by _local
+        r = self._polisher.descend(T, r, q_ref, weights=wts, tol=DESCENT_TOL)
+        return np.clip(r, self.lower, self.upper)

@@ -17,7 +17,8 @@ by Newton's method on the real chain at fixed q7, over q1 … q6,
 columns of the chain's and the target's rotations, z_j, o_j joint j's axis and origin), two
 steps; the corrected row is kept when it is finite, within :data:`BAND` of the ideal row in
 every joint and its error is no larger than the ideal row's (else, e.g. at the singular
-shoulder where J is rank-deficient, the ideal row stays). Its margin is then
+shoulder where J is rank-deficient, the ideal row stays), wrapped into the ranges' turns as
+the ideal rows are. Its margin is then
 
     M_b = min(m_reach + ε_r, m_ψ + ε_r, min_{j≤6} δ_j(q_j) + ε_q)
 
@@ -31,6 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.ik.panda.closed_form import wrapped
 from planner.ik.panda.structure import PandaParams
 
 __all__ = ["BAND", "corrected", "chain_error"]
@@ -117,6 +119,6 @@ def corrected(p: PandaParams, R7, P7, q: np.ndarray, M: np.ndarray, terms) -> tu
     with np.errstate(invalid="ignore"):
         keep = (np.abs(x - x0).max(axis=1) <= BAND) & (e <= e0)
     q, M = q.copy(), M.copy()
-    q[i[keep], b[keep]] = x[keep]
+    q[i[keep], b[keep]] = wrapped(p, x[keep])  # a row on a limit may cross its turn's wrap point
     M[i[keep], b[keep]] = terms(i[keep], b[keep], x[keep])
     return q, M

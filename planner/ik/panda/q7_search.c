@@ -323,7 +323,8 @@ static double norm6(const double e[6]) {
 
 /* correction.corrected for one row q (7) of margin M: two Newton steps of q1…q6 onto the
  * real arm at fixed q7; kept when finite, within the band of the ideal row and with an error
- * no larger than the ideal row's; the margin then min(t_reach, t_psi, δ_j of the new row) */
+ * no larger than the ideal row's, wrapped as the ideal rows are; the margin then
+ * min(t_reach, t_psi, δ_j of the new row) */
 static double corrected(const double *prm, const Pose *P, double *q, double t_reach, double t_psi, double M) {
     double x[7], e[6], J[6][6], d[6], band = prm[PRM_BAND];
     memcpy(x, q, sizeof(x));
@@ -338,6 +339,8 @@ static double corrected(const double *prm, const Pose *P, double *q, double t_re
     double dev = 0.0;
     for (int j = 0; j < 6; j++) dev = dmax(dev, fabs(x[j] - q[j]));
     if (!(dev <= band) || !(norm6(e) <= e0)) return M;
+    for (int j = 0; j < 6; j++) /* back into the ranges' turns (a row on a limit may cross the wrap point) */
+        if (j != 1) x[j] = wrap(x[j], prm[PRM_LO + j], prm[PRM_WEPS]);
     memcpy(q, x, sizeof(x));
     double m = dmin(t_reach, t_psi);
     for (int j = 0; j < 6; j++) m = dmin(m, jmargin(prm, j, x[j]));

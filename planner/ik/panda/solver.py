@@ -98,7 +98,8 @@ class PandaIK:
         self._tol_gain = (_DEFECT_GAIN * reach, _DEFECT_GAIN)
         self._c = native.search_for(params, arm, (_FK_TOL, *self._tol_gain)) if compiled else None
         self._inner: dict[float, PandaIK] = {}  # margin → this solver with shrunk limits (see nearest)
-        self._refiner = ContinuumRefiner(arm, self.lower, self.upper, params.elbow_singular, self._passes)
+        elbow = params.elbow_singular
+        self._refiner = ContinuumRefiner(arm, self.lower, self.upper, elbow, self._passes, self._split)
 
     @property
     def compiled(self) -> bool:
