@@ -15,9 +15,10 @@ writes it (rounded constants, q4's upper limit 0):
   (more on the rounded text: :func:`check_near_limits`).
 
 On pybullet's text, next to its continua (q4 within 1e-12 … 1e-6 of 0, the elbow's; q2 within
-1e-6 of 0, the shoulder's), ``nearest`` is checked against q, a numeric solve and the dense
-scan to 1e-9 rad (:func:`check_continuum`); both at once, with q_ref off q, is open (strict
-xfails with the measured cases), as are intervals with q2 and q5 within 1e-10 of limits.
+1e-6 of 0, the shoulder's; each and both at once), ``nearest`` is checked against q, a numeric
+solve and the dense scan to 1e-9 rad (:func:`check_continuum`); with three joints within
+1e-12 … 1e-10 of their limits, q's own q7 is in the intervals and q among the solutions
+there (:func:`check_own_q7`: the rows corrected onto the real arm).
 
 The strategy found, beyond the windows of test_ik_nearest_global's PANDA_OPEN: an interval of
 5e-11 rad round q's own q7 (q3, q5 within 1e-9 of their lower limits) that the hidden-window
@@ -36,6 +37,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import planner as pl
+from planner.errors import NotConverged
 from planner.ik import PandaIK
 
 NEAR = (1, 3, 5)  # q2, q4, q6 (one at least next to a limit)
@@ -275,7 +277,7 @@ def continuum_seeds(draw):
     Either the elbow's, q4 = −10^[−12, −6] (the continuum is q4 = 0, its upper limit) with
     |q2| ≥ 0.17; or the shoulder's, q2 = ±10^[−12, −6] or exactly 0, with q4 ≤ −0.15 (u the
     position in each range, in [0.05, 0.95]); the noise 0 or at 0.01, 0.05, 0.3 rad per joint.
-    Both at once is open: :func:`test_open_both_continua_with_noise`.
+    Both at once: :func:`both_continua_seeds`.
     """
     u = np.array(draw(st.lists(st.floats(0.05, 0.95), min_size=7, max_size=7)))
     q2 = q4 = None
@@ -330,6 +332,45 @@ BOTH_CONTINUA = {
 }  # fmt: skip
 
 
+@st.composite
+def both_continua_seeds(draw):
+    """Draw (u (7,), q2, q4, noise (7,)): both continua at once on pybullet's text.
+
+    q2 = ±10^[−12, −6] or exactly 0 and q4 = −10^[−12, −6] (the axes of joints 1, 3 and 5
+    within that of one line), u ∈ [0.05, 0.95]⁷ the position of the other joints in their
+    ranges, the noise 0 or at 0.01, 0.05, 0.3 rad per joint.
+    """
+    u = np.array(draw(st.lists(st.floats(0.05, 0.95), min_size=7, max_size=7)))
+    q2 = draw(st.sampled_from([-1.0, 0.0, 1.0])) * 10.0 ** draw(st.floats(-12.0, -6.0))
+    q4 = -(10.0 ** draw(st.floats(-12.0, -6.0)))
+    scale = draw(st.sampled_from((0.0, 0.01, 0.05, 0.3)))
+    noise = scale * np.array(draw(st.lists(st.floats(-1.0, 1.0), min_size=7, max_size=7)))
+    return u, q2, q4, noise
+
+
+@settings(FAST, max_examples=30)
+@given(case=both_continua_seeds())
+def test_nearest_at_both_continua_on_the_rounded_text(pybullet_ik, case):
+    """Both continua at once, q_ref = q + noise: :func:`check_continuum`.
+
+    The closed form picks an arbitrary member of the nearly free family of (q1, q3, q5)
+    there; the local solve's aligned start and free sums (:mod:`planner.ik.panda.continuum`)
+    find q's (before them nearest answered up to 0.96 rad farther than q on 1 in 10).
+    """
+    ik = pybullet_ik
+    u, q2, q4, noise = case
+    q = ik.lower + u * (ik.upper - ik.lower)
+    q[1], q[3] = q2, q4
+    check_continuum(ik, q, np.clip(q + noise, ik.lower, ik.upper))
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=both_continua_seeds())
+def test_nearest_at_both_continua_on_the_rounded_text_many(pybullet_ik, case):
+    test_nearest_at_both_continua_on_the_rounded_text.hypothesis.inner_test(pybullet_ik, case)
+
+
 @pytest.mark.parametrize("name", sorted(BOTH_CONTINUA))
 def test_both_continua_with_noise(pybullet_ik, name):
     """On pybullet's text, q2 = 0 and q4 = −1e-6 at once, q_ref off q: :func:`check_continuum`.
@@ -342,7 +383,12 @@ def test_both_continua_with_noise(pybullet_ik, name):
 
 
 def check_continuum(ik, q, q_ref) -> None:
-    """Check nearest(fk(q), q_ref) against q, a numeric solve and the dense scan (1e-9 rad)."""
+    """Check nearest(fk(q), q_ref) against q, a numeric solve and the dense scan (1e-9 rad).
+
+    The numeric solve (``solve_numeric`` from q_ref, 5 restarts) is left out where it does not
+    converge (NotConverged: at both continua at once, where its Jacobian has two nearly equal
+    columns).
+    """
     T = ik.arm.fk(q)
     s = ik.nearest(T, q_ref)
     F = ik.arm.fk(s)
@@ -350,7 +396,10 @@ def check_continuum(ik, q, q_ref) -> None:
     assert np.all(s >= ik.lower) and np.all(s <= ik.upper)
     d = float(np.linalg.norm(s - q_ref))
     assert d <= float(np.linalg.norm(q - q_ref)) + 1e-9, (q.tolist(), q_ref.tolist(), d)
-    n = pl.ik.solve_numeric(ik.arm, T, q_ref, closed_form=False, tol=1e-12)
+    try:  # at both continua at once the numeric solve from q_ref may not converge to 1e-12
+        n = pl.ik.solve_numeric(ik.arm, T, q_ref, closed_form=False, tol=1e-12, restarts=5)
+    except NotConverged:
+        n = q
     assert d <= float(np.linalg.norm(n - q_ref)) + 1e-9, (q.tolist(), q_ref.tolist(), d)
     scan = dense_min(ik, T, q_ref, ik.lower[6], ik.upper[6], 4001)
     assert d <= scan + 1e-9, (q.tolist(), q_ref.tolist(), d)

@@ -98,8 +98,7 @@ class PandaIK:
         self._tol_gain = (_DEFECT_GAIN * reach, _DEFECT_GAIN)
         self._c = native.search_for(params, arm, (_FK_TOL, *self._tol_gain)) if compiled else None
         self._inner: dict[float, PandaIK] = {}  # margin → this solver with shrunk limits (see nearest)
-        elbow = params.elbow_singular
-        self._refiner = ContinuumRefiner(arm, self.lower, self.upper, elbow, self._passes, self._split)
+        self._refiner = ContinuumRefiner(arm, params, self._passes, self._split)
 
     @property
     def compiled(self) -> bool:
@@ -278,7 +277,10 @@ class PandaIK:
     def nearest(self, T, q_ref, *, weights=None, margin: float = 0.0, collision=None) -> np.ndarray:
         """Return the feasible solution (7,) nearest to q_ref.
 
-        It is argmin Σ w_j (q_j − q_ref,j)², global over every branch and interval.
+        It is argmin Σ w_j (q_j − q_ref,j)², global over every branch and interval as far as
+        the q7 scan resolves them (a window narrower than the scan's cells and missed by its
+        hidden-window test is not searched: see "What is proved" in
+        :mod:`planner.ik.panda.intervals`).
 
         D_b(q7) = Σ w_j (q_b,j(q7) − q_ref,j)² is minimized over each branch's intervals:
         interval ends and every local minimum on the q7 grid, refined by golden-section
@@ -357,7 +359,7 @@ class PandaIK:
         to a limit (:class:`.continuum.ContinuumRefiner`: every result passes the answer check).
         """
         ref = self._refiner
-        return ref.nearest(T, q_ref, q, wts) if ref.runs(q_ref, q) else q
+        return ref.nearest(T, q_ref, q, wts) if ref.runs(T, q_ref, q) else q
 
     def _shrunk(self, margin) -> PandaIK:
         """Return this solver with every joint range shrunk by ``margin`` rad at both ends (cached)."""
