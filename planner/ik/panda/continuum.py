@@ -39,6 +39,9 @@ circle's nearest point to W*,
     |W(q7) − W*|² = |v|² + a7² − 2 a7 (cos q7 v·x7 − sin q7 v·y7),   v = P7 − W*,
     q7* = atan2(−v·y7, v·x7),
 
+and the same start with q4 held :data:`_OFF_ALIGNED` off q4* inside its limits and polished
+over the other joints (at q4 = q4* the pose leaves q5 free to first order, off it it fixes q5;
+q2 = 0 and q4 = q4* on its limit attract the free polish with q5 wrong, ‖e‖ ~ 1e-9), each
 polished onto T (Gauss–Newton where the damped polish stalls at the singular root; on it, q2 = 0
 and q4 = q4* on a limit, both can stall at ‖e‖ ~ 1e-9: a seed within :data:`_ALIGNED_SEED` is
 kept, descended and checked like the others, and its rows are polished to 5e-13 again). Off the
@@ -76,14 +79,9 @@ _POLISHED_TOL = 5e-13  # ‖e‖ [m, rad] a polished start must reach before its
 DESCENT_TOL = 1e-12  # ‖e‖ [m, rad] the descent keeps (planner.ik.solve_numeric's tightest tol)
 NEAR_ALIGNED = 1e-3  # m: the wrist centres' circle this close to W*: the aligned start is taken
 _ALIGNED_TOL = 1e-9  # |sin q4*| and |a4 + a5 cos q4* − d5 sin q4*| [m] below this: an aligned arm
-_ALIGNED_SEED = (
-    1e-6  # ‖e‖ [m, rad] the aligned start's polish must reach (a seed: its rows are polished again)
-)
-_FREE_SUMS = (
-    [0, 2, 4],
-    [0, 2],
-    [2, 4],
-)  # the aligned set's free sums: both continua, the shoulder's, the elbow's
+_ALIGNED_SEED = 1e-6  # ‖e‖ [m, rad] an aligned start's polish must reach (a seed: polished again)
+_OFF_ALIGNED = 1e-6  # rad: q4 held this far off q4* (inside the limits) in the second aligned start
+_FREE_SUMS = ([0, 2, 4], [0, 2], [2, 4])  # the aligned set's free sums: both, the shoulder's, the elbow's
 _PATIENCE = 20  # Newton iterations without halving ‖e‖ before a polish stops (slow at a singularity)
 
 
@@ -184,6 +182,11 @@ class ContinuumRefiner:
             s = start.copy()
             s[1], s[3], s[6] = 0.0, self._aligned[0], t
             starts.append(np.clip(s, self.lower, self.upper))
+            # q4 held _OFF_ALIGNED inside its limits first: off q4* the pose fixes q5
+            e = self._aligned[0]
+            s[3] = e - _OFF_ALIGNED if e - _OFF_ALIGNED >= self.lower[3] else e + _OFF_ALIGNED
+            held = self._polisher_().polish(T, np.clip(s, self.lower, self.upper), hold=3, patience=_PATIENCE)
+            starts.append(held[0])
         for x in starts:
             for r in self._local(T, x, q_ref, wts, aligned=t is not None):
                 d = float(np.sum(w * (r - q_ref) ** 2))
@@ -191,13 +194,18 @@ class ContinuumRefiner:
                     best, best_d = r, d
         return best
 
-    def _polished(self, T: np.ndarray, start: np.ndarray, tol: float = _POLISHED_TOL) -> np.ndarray | None:
-        """Return Newton from start onto T (Gauss–Newton where it stalls) when ‖e‖ ≤ ``tol``, else None."""
+    def _polisher_(self) -> Polisher:
+        """Return the polisher of the arm within these limits (built at the first local solve)."""
         if self._polisher is None:
             self._polisher = Polisher(self._arm.with_limits(lower=self.lower, upper=self.upper))
-        r, err = self._polisher.polish(T, start, patience=_PATIENCE)
+        return self._polisher
+
+    def _polished(self, T: np.ndarray, start: np.ndarray, tol: float = _POLISHED_TOL) -> np.ndarray | None:
+        """Return Newton from start onto T (Gauss–Newton where it stalls) when ‖e‖ ≤ ``tol``, else None."""
+        polisher = self._polisher_()
+        r, err = polisher.polish(T, start, patience=_PATIENCE)
         if not err <= _POLISHED_TOL:
-            r, err = self._polisher.finish(T, r)
+            r, err = polisher.finish(T, r)
         return r if err <= tol else None
 
     def _local(
@@ -255,6 +263,5 @@ class ContinuumRefiner:
 
     def _descend(self, T: np.ndarray, r: np.ndarray, q_ref: np.ndarray, wts) -> np.ndarray:
         """Return the descent from the solution r toward q_ref (to ‖e‖ ≤ DESCENT_TOL), clipped."""
-        assert self._polisher is not None  # built by _polished
-        r = self._polisher.descend(T, r, q_ref, weights=wts, tol=DESCENT_TOL)
+        r = self._polisher_().descend(T, r, q_ref, weights=wts, tol=DESCENT_TOL)
         return np.clip(r, self.lower, self.upper)
