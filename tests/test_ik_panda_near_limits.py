@@ -209,6 +209,34 @@ def test_own_q7_with_q2_and_q5_at_limits(tmp_path):
     check_own_q7(ik, q, reference=True)
 
 
+def test_rows_next_to_a_limit_are_corrected_onto_the_rounded_arm(tmp_path):
+    """On pybullet's text the rows within 1e-6 of a limit reproduce the pose on the real arm.
+
+    FOUND_ROUNDED["q2_q5_at_limits"] at its own q7: q's branch has |M_b| < BAND, so its row is
+    corrected (:mod:`planner.ik.panda.correction`); by Pinocchio's forward kinematics it
+    reproduces T to 1e-14 (the ideal arm's row: 5.5e-12, 7.5e-10 rad off q), is q to 1e-12, and the
+    compiled and NumPy evaluations agree to 1e-12. example-robot-data's Panda is on the ideal
+    structure (no correction); pybullet's is not.
+    """
+    from planner.ik.panda.closed_form import flange
+    from planner.ik.panda.intervals import evaluate
+
+    ik = _pybullet_ik(tmp_path)
+    assert ik.params.chain is not None
+    exact = PandaIK(pl.robots.from_urdf(robot_urdf("panda_description/urdf/panda.urdf"), tip="panda_link8"))
+    assert exact.params.chain is None
+    q = seed_configuration(ik, *(np.array(x, dtype=float) for x in FOUND_ROUNDED["q2_q5_at_limits"][:3]))
+    T = ik.arm.fk(q)
+    R7, P7 = flange(ik.params, T)
+    rows, M = evaluate(ik.params, R7, P7, np.array([q[6]]))
+    b = int(np.argmin(np.abs(rows[0] - q).max(axis=1)))
+    assert 0.0 <= M[0, b] < 1e-6 and np.abs(rows[0, b] - q).max() <= 1e-12
+    F = ik.arm.fk(rows[0, b])
+    assert np.abs(F[:3] - T[:3]).max() <= 1e-14
+    crows, cM = ik._c.evaluate(R7, P7, np.array([q[6]]))
+    assert np.abs(crows[0, b] - rows[0, b]).max() <= 1e-12 and abs(cM[0, b] - M[0, b]) <= 1e-12
+
+
 @st.composite
 def rounded_limit_seeds(draw):
     """Draw (u (7,), side (7,), gap (7,)): three of q1 … q6 within 10^[−12, −10] rad of a limit.
