@@ -233,8 +233,9 @@ def test_rows_next_to_a_limit_are_corrected_onto_the_rounded_arm(tmp_path):
     assert 0.0 <= M[0, b] < 1e-6 and np.abs(rows[0, b] - q).max() <= 1e-12
     F = ik.arm.fk(rows[0, b])
     assert np.abs(F[:3] - T[:3]).max() <= 1e-14
-    crows, cM = ik._c.evaluate(R7, P7, np.array([q[6]]))
-    assert np.abs(crows[0, b] - rows[0, b]).max() <= 1e-12 and abs(cM[0, b] - M[0, b]) <= 1e-12
+    if ik.compiled:  # (PLANNER_COMPILE=0: the NumPy path only)
+        crows, cM = ik._c.evaluate(R7, P7, np.array([q[6]]))
+        assert np.abs(crows[0, b] - rows[0, b]).max() <= 1e-12 and abs(cM[0, b] - M[0, b]) <= 1e-12
 
 
 @st.composite
