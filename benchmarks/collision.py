@@ -395,6 +395,32 @@ def main() -> None:
         "(`#pragma omp simd`, `-fopenmp-simd`): 46.2 to 50.8 µs before against 48.1 to 65.0 µs "
         "after (load 3.3 to 4). What remains is per-pair work that vectorizes only across "
         "pairs: the world pairs of one body against all objects of one kind at once.",
+        "- A body's world pairs side by side (`world_run`): φ_k and ∇φ_k at the body's ball centre "
+        "per object (scalar), then one loop over the body's spheres that bounds all its objects at "
+        "once, two objects per SSE2 register (each object's least bound and its sphere; the bounds "
+        "are stored and then counted against each object's least distance, so only objects with a "
+        "second candidate are scanned); and the minimizers' Jacobian rows as U_j·(c × g) + V_j·g "
+        "from the joints' screws (U_j, V_j) = (u_j, o_j × u_j), two rows per register, one routine "
+        "for every row (so a row is the same on every path; it differs from `proxy_distances`' "
+        "gᵀ J_c by at most 4.4e-16 on 1,200 random configurations of 4 scenarios, the tests allow "
+        "1e-13). d and the minimizer index are bit for bit as before. Instruction counts "
+        "(callgrind, the compiled call only, 1000 random configurations, unclipped with J): "
+        "bookshelf_thin 337 to 279 thousand per call, table_pick 221 to 188 thousand. Tried and "
+        "not kept: the same loop left to GCC's vectorizer (311 thousand on bookshelf_thin: its "
+        "least/argmin state went through memory, 26 instructions per sphere-object bound), and a "
+        "second SSE2 pass with the supporting plane at the evaluated sphere's centre instead of "
+        "the rescan (314 thousand). Its benchmark run (load 4.2, five sessions on two cores) is "
+        "within the noise of the quiet run before it (code it did not change, in_collision and the "
+        "batch, moved by 1 to 90 %): the instruction counts are the comparison.",
+        "- Where the unclipped time goes now (bookshelf_thin, 279 thousand instructions per call; "
+        "callgrind's line attribution, approximate): the sphere-object bounds and their count about "
+        "60 (2,688 bounds), the rescan of objects with a second candidate about 9 (the plane at the "
+        "ball centre is loose near a box's edges and corners, so many objects have one), the 21 "
+        "self pairs about 30 (the separable bound, then whole rows of square roots), the Jacobian "
+        "rows about 45 (61 before the screw form: the same runs without J), the 3 × 3 rotations of "
+        "centres and normals about 30, φ at the ball centres and at the candidates about 30, the "
+        "per-object bookkeeping and the kinematics the rest. 20 µs there needs about 130 thousand: "
+        "each of these halved, not one removed.",
         "",
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
         f"{load_after[0]:.2f} after.",
