@@ -58,6 +58,26 @@ and never stop the evaluation. The method:
   bisection on the sign of M_b to a bracket below 1e-13 rad; the feasible side is the end.
 
 A zero-width interval (a, a) is an isolated feasible point.
+
+**What is proved, and what is not.** The reach events are closed-form roots; a ψ event, an
+interval end and a hidden window found are brackets of a change of sign of M_b refined by
+bisection (to 1e-13 rad); every solution returned passes the answer check (forward
+kinematics and limits). Not proved: that a cell whose two ends have the same feasibility, and
+which the hidden-window test passes over, holds no window or gap. That test takes M_b's slope
+over the cell as ``_RATE_SAFETY`` = 2 × the fastest chord rate |Δq_j| / h of its joints over
+the cell and its live neighbours: a rate measured on the grid, not a bound of dq_j/dq7. It
+fails where a joint turns faster inside a cell than twice its chords say, which is next to
+the singular sets (a reach or ψ event, where the joints move as √|q7 − event|, a shoulder or
+elbow event, where they turn by π over ε/k); there the event points (√- and tan-spaced) are
+added so that the chords resolve the turn, and the subdivision splits cells whose chords bend.
+The nearest search's pruning (:mod:`.native`: a cell's lower bound of D takes each joint
+within 0.05 rad plus the cell's bend of its chord) rests on the same smoothness. A miss is
+safe in one direction only: an interval left out or a nearer solution not found, never a
+wrong one (each answer is checked); the tests measure it against dense scans of q7 (4001
+points per branch) across the families. A proof would bound |dq_j/dq7| ≤ ‖J₇‖ / σ_min(J₁…₆)
+over the cell (implicit function theorem at fixed pose), with σ_min over the cell bounded
+below from its value at an end by Weyl's inequality and a Lipschitz constant of J in q; that
+bound blows up at exactly the singular sets the events refine, and is not implemented.
 """
 
 from __future__ import annotations
@@ -79,6 +99,7 @@ from planner.ik.panda.closed_form import (
     elbow_g,
     joint_margins,
 )
+from planner.ik.panda.correction import corrected
 from planner.ik.panda.structure import PandaParams
 
 __all__ = ["Scan", "scan", "margin", "merge_intervals", "N_GRID", "SKIP", "reach_events"]
@@ -138,9 +159,15 @@ def margin(p: PandaParams, q: np.ndarray, m_reach: np.ndarray, m_psi: np.ndarray
 
 
 def evaluate(p: PandaParams, R7, P7, t) -> tuple[np.ndarray, np.ndarray]:
-    """Return (q (n, 8, 7), M (n, 8)) at q7 = t (n,) by :func:`branches` and :func:`margin`."""
+    """Return (q (n, 8, 7), M (n, 8)) at q7 = t (n,) by :func:`branches` and :func:`margin`.
+
+    On a rounded arm the rows next to a limit are corrected onto it (:mod:`.correction`).
+    """
     q, mr, mp = branches(p, R7, P7, t)
-    return q, margin(p, q, mr, mp)
+    M = margin(p, q, mr, mp)
+    if p.chain is None:
+        return q, M
+    return corrected(p, R7, P7, q, M, lambda i, b, x: margin(p, x, mr[i, b], mp[i, b]))
 
 
 def reach_events(p: PandaParams, R7: np.ndarray, P7: np.ndarray, *, elbow: bool = False) -> np.ndarray:
