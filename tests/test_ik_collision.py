@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import planner as pl
@@ -291,8 +291,12 @@ def test_random_boxes_armar(seed, count):
     random_boxes_against_a_dense_scan(armar(), pl.ik.ArmarIK(armar()), seed, count, tol=1e-4, step=0.05)
 
 
+# seed 1: a free run that reached into an undecided stretch was cut at the stretch's start,
+# 5e-3 rad short of the free run's collision end (the cells deferred after the last collision
+# were left blocked instead of evaluated from the right)
 @settings(FEW, max_examples=2)
 @given(**SCENES)
+@example(seed=1, count=1)
 def test_random_boxes_panda(seed, count):
     random_boxes_against_a_dense_scan(panda(), pl.ik.PandaIK(panda()), seed, count, tol=1e-4, step=0.05)
 

@@ -432,8 +432,15 @@ class _Sweep:
         self.pending = []
 
     def unproven(self, a: float, b: float) -> None:
-        """Record a cell the speed bound does not prove."""
-        self._flush()
+        """Record a cell the speed bound does not prove.
+
+        What lies before it may be free up to it, as before a free sample: the deferred cells
+        are evaluated from the right (or the last blocked cell's boundary located) first.
+        """
+        if self.pending:
+            self._backtrack()
+        else:
+            self._reopen()
         self._emit(a, b, "unproven")
 
     def cell(self, a, b, q_a, q_b, centre, t_c, r) -> None:
