@@ -50,37 +50,19 @@ __all__ = [
 ]
 __version__ = "0.1.0"
 
-# The names imported at first use: a subpackage, or (module, attribute).
-_LAZY: dict[str, tuple[str, str | None]] = {
-    "Trajectory": ("planner.trajectory", "Trajectory"),
-    "plan": ("planner.planning", "plan"),
-    **{
-        name: (f"planner.{name}", None)
-        for name in (
-            "control",
-            "export",
-            "ik",
-            "kinematics",
-            "metrics",
-            "problems",
-            "robots",
-            "timing",
-            "trajopt",
-            "view",
-        )
-    },
-}
+# The public names that are not subpackages: (module, attribute), imported at first use.
+_ATTRIBUTES = {"Trajectory": ("planner.trajectory", "Trajectory"), "plan": ("planner.planning", "plan")}
 
 
 def __getattr__(name: str) -> Any:
-    """Import a public name of the package at its first use."""
-    try:
-        module, attribute = _LAZY[name]
-    except KeyError:
-        raise AttributeError(f"module 'planner' has no attribute {name!r}") from None
-    value = importlib.import_module(module)
-    if attribute is not None:
-        value = getattr(value, attribute)
+    """Import a public name of the package (a subpackage, plan, Trajectory) at its first use."""
+    if name in _ATTRIBUTES:
+        module, attribute = _ATTRIBUTES[name]
+        value = getattr(importlib.import_module(module), attribute)
+    elif name in __all__:
+        value = importlib.import_module(f"planner.{name}")
+    else:
+        raise AttributeError(f"module 'planner' has no attribute {name!r}")
     globals()[name] = value
     return value
 

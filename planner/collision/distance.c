@@ -865,26 +865,37 @@ static void self_minimum(const Model *m, Work *w, int e, const double *Ca, const
     }
 }
 
+/* The columns [lo, hi) in which proxy pair i's distance moves, the sphere src whose point
+   Jacobian they take and its sign: a world pair's sphere a in the columns below its joint; a self
+   pair's sphere on the higher joint (sign −1 when that is b), in the columns between the two
+   joints (below both the pair moves rigidly). */
+static void pair_columns(const Model *m, int i, int *lo, int *hi, int *src, double *sign)
+{
+    int a = m->pair_a[i], b = m->pair_b[i];
+    *lo = 0, *hi = m->sphere_joint[a], *src = a, *sign = 1.0;
+    if (m->pair_self[i]) {
+        int jb = m->sphere_joint[b];
+        if (jb > *hi) {
+            *lo = *hi;
+            *hi = jb;
+            *src = b;
+            *sign = -1.0;
+        } else {
+            *lo = jb;
+        }
+    }
+}
+
 /* Row J[j·stride], j < n, of the Jacobian of proxy pair i with unit normal g: gᵀ J_c(s) (world),
    gᵀ (J_c(s) − J_c(t)) (self: only the sphere on the higher joint moves in the columns between
    the two joints; below both the pair moves rigidly). The point Jacobian of a sphere is computed
    once per q (w->jstamp), as kinematics computes it. */
 static void jacobian_row(const Model *m, Work *w, int i, const double *g, double *J, long stride)
 {
-    int a = m->pair_a[i], b = m->pair_b[i], S = m->n_spheres, n = m->n;
-    int lo = 0, hi = m->sphere_joint[a], src = a;
-    double sign = 1.0;
-    if (m->pair_self[i]) {
-        int jb = m->sphere_joint[b];
-        if (jb > hi) {
-            lo = hi;
-            hi = jb;
-            src = b;
-            sign = -1.0;
-        } else {
-            lo = jb;
-        }
-    }
+    int S = m->n_spheres, n = m->n;
+    int lo, hi, src;
+    double sign;
+    pair_columns(m, i, &lo, &hi, &src, &sign);
     double *col = w->Jc + 3 * n * src; /* the columns of sphere src: col[3 j + axis] */
     if (w->jstamp[src] == 0.0) {
         double c[3] = {w->c[src], w->c[S + src], w->c[2 * S + src]};
@@ -1010,20 +1021,10 @@ static void jacobian_rows(const Work *w, int count, const double *restrict cx, c
    the two joints; below both the pair moves rigidly), through jacobian_rows. */
 static void pair_row(const Model *m, const Work *w, int i, const double *g, double *J, long stride)
 {
-    int a = m->pair_a[i], b = m->pair_b[i], S = m->n_spheres;
-    int lo = 0, hi = m->sphere_joint[a], src = a;
-    double sign = 1.0;
-    if (m->pair_self[i]) {
-        int jb = m->sphere_joint[b];
-        if (jb > hi) {
-            lo = hi;
-            hi = jb;
-            src = b;
-            sign = -1.0;
-        } else {
-            lo = jb;
-        }
-    }
+    int S = m->n_spheres;
+    int lo, hi, src;
+    double sign;
+    pair_columns(m, i, &lo, &hi, &src, &sign);
     double c[6] = {w->c[src], 0.0, w->c[S + src], 0.0, w->c[2 * S + src], 0.0};
     double n[6] = {g[0], 0.0, g[1], 0.0, g[2], 0.0};
     jacobian_rows(w, 1, c, c + 2, c + 4, n, n + 2, n + 4, lo, hi, sign, J, stride);

@@ -237,11 +237,12 @@ static double free_psi(const double *prm, const Pose *P, const Elbow *E, int is)
 
 /* ---------------------------------------------------------------- the real arm (correction.py) */
 
-/* the error e (6: position [m], rotation vector [rad]) of the real chain at x (7) against the
- * pose P (both in the shoulder frame: joint 1's placement is the identity there) and its
- * Jacobian J (6 × 6) in q1…q6 at fixed q7 (columns z_j × (p − o_j), z_j) */
-static void chain_error(const double *prm, const Pose *P, const double *x, double e[6], double J[6][6]) {
-    double A[3][4] = {{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}}, N[3][4], z[6][3], o[6][3], F[3][4];
+/* F = A0 · Rz(x_1) · placement_2 · Rz(x_2) ⋯ placement_7 · Rz(x_7) · tip (3 × 4); when z and o
+ * are given, the axis z_j and origin o_j of joints 1…6 in A0's frame */
+static void chain(const double *prm, const double A0[3][4], const double *x, double z[6][3], double o[6][3],
+                  double F[3][4]) {
+    double A[3][4], N[3][4];
+    memcpy(A, A0, sizeof(A));
     for (int j = 0; j < 7; j++) {
         if (j > 0) { /* A = A · placement_j */
             const double *Pj = prm + PRM_PLACE + 12 * j;
@@ -250,7 +251,7 @@ static void chain_error(const double *prm, const Pose *P, const double *x, doubl
                     N[r][c] = A[r][0] * Pj[c] + A[r][1] * Pj[4 + c] + A[r][2] * Pj[8 + c] + (c == 3 ? A[r][3] : 0.0);
             memcpy(A, N, sizeof(A));
         }
-        if (j < 6)
+        if (z && j < 6)
             for (int r = 0; r < 3; r++) z[j][r] = A[r][2], o[j][r] = A[r][3];
         double c = cos(x[j]), s = sin(x[j]); /* A = A · Rz(q_j) */
         for (int r = 0; r < 3; r++) {
@@ -263,6 +264,15 @@ static void chain_error(const double *prm, const Pose *P, const double *x, doubl
     for (int r = 0; r < 3; r++)
         for (int c = 0; c < 4; c++)
             F[r][c] = A[r][0] * Tp[c] + A[r][1] * Tp[4 + c] + A[r][2] * Tp[8 + c] + (c == 3 ? A[r][3] : 0.0);
+}
+
+/* the error e (6: position [m], rotation vector [rad]) of the real chain at x (7) against the
+ * pose P (both in the shoulder frame: joint 1's placement is the identity there) and its
+ * Jacobian J (6 × 6) in q1…q6 at fixed q7 (columns z_j × (p − o_j), z_j) */
+static void chain_error(const double *prm, const Pose *P, const double *x, double e[6], double J[6][6]) {
+    static const double I[3][4] = {{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}};
+    double z[6][3], o[6][3], F[3][4];
+    chain(prm, I, x, z, o, F);
     /* the target: R = [x7 y7 z7] Rz(φ), p = P7 + d_t z7 (closed_form.flange inverted) */
     double cf = cos(prm[PRM_TIP_ANGLE]), sf = sin(prm[PRM_TIP_ANGLE]), R[3][3], w[3] = {0, 0, 0};
     for (int r = 0; r < 3; r++) {
@@ -1453,27 +1463,7 @@ static int run_scan(const double *prm, const Pose *P, double a, double b, int n_
 
 /* the product of the joint placements and Rz(q_j), then the tip placement: 3 × 4 */
 static void fk(const double *prm, const double *q, double F[3][4]) {
-    double A[3][4], N[3][4];
-    memcpy(A, prm + PRM_PLACE, sizeof(A));
-    for (int j = 0; j < 7; j++) {
-        if (j > 0) { /* A = A · placement_j */
-            const double *Pj = prm + PRM_PLACE + 12 * j;
-            for (int r = 0; r < 3; r++)
-                for (int c = 0; c < 4; c++)
-                    N[r][c] = A[r][0] * Pj[c] + A[r][1] * Pj[4 + c] + A[r][2] * Pj[8 + c] + (c == 3 ? A[r][3] : 0.0);
-            memcpy(A, N, sizeof(A));
-        }
-        double c = cos(q[j]), s = sin(q[j]); /* A = A · Rz(q_j) */
-        for (int r = 0; r < 3; r++) {
-            double x = A[r][0], y = A[r][1];
-            A[r][0] = c * x + s * y;
-            A[r][1] = -s * x + c * y;
-        }
-    }
-    const double *Tp = prm + PRM_TIP;
-    for (int r = 0; r < 3; r++)
-        for (int c = 0; c < 4; c++)
-            F[r][c] = A[r][0] * Tp[c] + A[r][1] * Tp[4 + c] + A[r][2] * Tp[8 + c] + (c == 3 ? A[r][3] : 0.0);
+    chain(prm, (const double(*)[4])(prm + PRM_PLACE), q, NULL, NULL, F);
 }
 
 static double rotation_defect(const double *T) {
