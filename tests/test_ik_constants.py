@@ -55,6 +55,8 @@ PAIRS = [
     ("TWO_PI", closed_form._TWO_PI),
     ("SCANNED", closed_form._SCANNED),
     ("CLOSED", intervals._CLOSED),
+    ("EVENT_ULPS", intervals._EVENT_ULPS),
+    ("PROBE_FIRST", intervals._PROBE_FIRST),
     ("PI", math.pi),
     ("ALL", list(range(7))),
 ]
