@@ -53,7 +53,7 @@ import numpy as np
 import pinocchio as pin
 
 from planner._checks import as_matrix, as_pose, as_vector, check_count
-from planner.errors import InvalidInput, SolverError, Unreachable
+from planner.errors import InvalidInput, NotConverged, SolverError, Unreachable
 from planner.ik.polish import Polisher
 from planner.ik.srs.structure import joint_lines
 from planner.robots.arm import Arm
@@ -79,6 +79,7 @@ _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that st
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
 _PIN = 0.3  # rad: an aligned-corner seed's odd joints this near a limit are also tried on it (_pinned)
 _ON_BOUND = 1e-9  # rad: a joint this near its bound is on it (what settle could gain there is less)
+_SCATTER = 128  # seeds per sum of the aligned corner's family (_scattered)
 _SETTLE_NEAR = 1e-3  # rad: an answer with a joint this near a bound (not on it) is settled (_settled)
 
 
@@ -456,13 +457,25 @@ class NearIK:
         fixed = self._polished(T, q[None], hold=False)
         if len(fixed):
             return fixed[0]
+        closest = float(self._polisher.pose_error(T, q[None])[0])
         for start in (q, np.clip(q_ref, self.lower, self.upper)):  # stalled at a singular root
             p, _ = self._polisher.finish(T, start)
             if self._passes(T, p[None])[0]:
                 return p
-        raise SolverError(
-            "NearIK: the numeric IK's answer does not polish to 1e-12 on the arm, nor does undamped "
-            "Gauss–Newton from it or from q_ref; please report this pose",
+            closest = min(closest, float(self._polisher.pose_error(T, p[None])[0]))
+        corner = self._corner(T) is not None
+        raise NotConverged(
+            f"NearIK: no configuration of {self.arm.name} reproducing this pose to 1e-12 was found "
+            f"(the closest reached misses it by {closest:.1e} m/rad)"
+            + (
+                ": the pose is at the aligned corner (elbow stretched, θ2 = θ6 = 0), where the real "
+                "arm's solutions lie on short arcs at the border of its reach (each a basin of "
+                "~1e-4 rad on an arm 1e-4 off its structure) and elsewhere Newton stops short "
+                "of the pose; not a proof that it is unreachable"
+                if corner
+                else "; not a proof that it is unreachable"
+            ),
+            status="not converged",
             solver="NearIK",
         )
 
@@ -493,16 +506,32 @@ class NearIK:
     def intervals(self, T, *, branch: int | None = None) -> ApproximateIntervals:
         """Return the ideal arm's feasible parameter intervals, marked approximate.
 
-        An :class:`ApproximateIntervals` of (lo, hi) [rad].
+        An :class:`ApproximateIntervals` of (lo, hi) [rad]. Where the ideal arm has none because
+        T lies beyond its reach (an SRS pose at the stretched elbow, which the real arm's reach,
+        differing by up to the deviation, can still contain), those of T moved just within it
+        (:meth:`_within_reach`).
         """
-        return ApproximateIntervals(self.ideal.intervals(T, branch=branch))
+        T = _pose(T)
+        ivs = self.ideal.intervals(T, branch=branch)
+        pulled = None if ivs else self._within_reach(T)
+        if pulled is not None:
+            ivs = self.ideal.intervals(pulled, branch=branch)
+        return ApproximateIntervals(ivs)
 
     def branch_intervals(self, T) -> list[ApproximateIntervals]:
-        """Per branch, the ideal arm's intervals, marked approximate (SRS arms only)."""
+        """Per branch, the ideal arm's intervals, marked approximate (SRS arms only).
+
+        Beyond the ideal arm's reach, those of T moved just within it (as :meth:`intervals`).
+        """
         per = getattr(self.ideal, "branch_intervals", None)
         if per is None:
             raise AttributeError(f"{type(self.ideal).__name__} has no branch_intervals")
-        return [ApproximateIntervals(ivs) for ivs in per(T)]
+        T = _pose(T)
+        out = per(T)
+        pulled = None if any(out) else self._within_reach(T)
+        if pulled is not None:
+            out = per(pulled)
+        return [ApproximateIntervals(ivs) for ivs in out]
 
     def solve_all(self, T, *, per_interval: int = 9) -> np.ndarray:
         """Solutions spread over the ideal arm's intervals, each polished and checked: (m, 7).
@@ -537,7 +566,9 @@ class NearIK:
         intervals' ends and middles (the nearest polished, the nearest of those descended), the
         local solve from q_ref, and at the aligned corner q_ref projected onto it
         (:meth:`_aligned_seeds`); the nearest that passes is returned. With none, the numeric
-        IK decides (:class:`Unreachable` only with its proof, else NotConverged). The answer is the
+        IK decides (:class:`Unreachable` only with its proof, else NotConverged). At the aligned
+        corner the seeds are also spread over the corner's family (:meth:`_scattered`) before the
+        numeric IK, whose failure there raises NotConverged saying so. The answer is the
         real arm's locally nearest solution from the best seed, not proved its global nearest
         (benchmarks/ik_near.md counts how often the numeric IK's local answer was nearer).
         """
@@ -624,6 +655,7 @@ class NearIK:
                     p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
                     if self._passes(T, p[None])[0]:
                         found.append(p)
+        found = found or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
         if found:
             return self._settled(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w, doubtful=True)
         return self._numeric(T, ref, w)
@@ -669,26 +701,14 @@ class NearIK:
         ~its deviation from these, and its polish stalls there (a singular root:
         :meth:`Polisher.finish`). Empty for other poses and arms.
         """
-        if self._axis is None:
+        corner = self._corner(T)
+        if corner is None:
             return []
-        u, sense, M0, p0 = self._axis
-        R = T[:3, :3] @ M0[:3, :3].T
-        skew = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-        c = math.atan2(float(u @ skew), 0.5 * (float(np.trace(R)) - 1.0))
-        K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
-        turn = np.eye(3) + math.sin(c) * K + (1.0 - math.cos(c)) * (K @ K)  # Rodrigues: about u by c
-        hand = turn @ (M0[:3, 3] - p0) + p0
-        if max(float(np.abs(turn - R).max()), float(np.linalg.norm(hand - T[:3, 3]))) > _ALIGNED:
-            return []  # T is no turn of M0 about the line: not at the corner
+        sense, lo, hi, goals = corner
         odd = np.arange(0, 7, 2)
-        lo = np.minimum(sense * self.lower[odd], sense * self.upper[odd])
-        hi = np.maximum(sense * self.lower[odd], sense * self.upper[odd])
         r = np.clip(sense * ref[odd], lo, hi)
         out = []
-        # every turn c + 2πk the odd joints' sum reaches (four ranges of ~2.6π: |k| ≤ 2 on the iiwa)
-        k_lo, k_hi = math.ceil((lo.sum() - c) / (2.0 * math.pi)), math.floor((hi.sum() - c) / (2.0 * math.pi))
-        for k in range(k_lo, k_hi + 1):
-            goal = c + 2.0 * math.pi * k
+        for goal in goals:
             a, b = float((lo - r).min()), float((hi - r).max())  # Δ brackets the sum's root
             for _ in range(60):
                 mid = 0.5 * (a + b)
@@ -698,6 +718,65 @@ class NearIK:
             if self._polisher.pose_error(T, x[None])[0] <= _ALIGNED:
                 out.append(x)
         return out
+
+    def _corner(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]] | None:
+        """Return (s, lo, hi, goals) when T is within :data:`_ALIGNED` of a turn of M0 about the line.
+
+        s (4,) the odd axes' senses along u, [lo, hi] (4,) the ranges of φ_j = s_j θ_j [rad],
+        goals the sums Σ φ_j = c + 2πk within them (:meth:`_aligned_seeds`); None for other
+        poses and arms.
+        """
+        if self._axis is None:
+            return None
+        u, sense, M0, p0 = self._axis
+        R = T[:3, :3] @ M0[:3, :3].T
+        skew = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+        c = math.atan2(float(u @ skew), 0.5 * (float(np.trace(R)) - 1.0))
+        K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+        turn = np.eye(3) + math.sin(c) * K + (1.0 - math.cos(c)) * (K @ K)  # Rodrigues: about u by c
+        hand = turn @ (M0[:3, 3] - p0) + p0
+        if max(float(np.abs(turn - R).max()), float(np.linalg.norm(hand - T[:3, 3]))) > _ALIGNED:
+            return None  # T is no turn of M0 about the line: not at the corner
+        odd = np.arange(0, 7, 2)
+        lo = np.minimum(sense * self.lower[odd], sense * self.upper[odd])
+        hi = np.maximum(sense * self.lower[odd], sense * self.upper[odd])
+        # every turn c + 2πk the odd joints' sum reaches (four ranges of ~2.6π: |k| ≤ 2 on the iiwa)
+        k_lo, k_hi = math.ceil((lo.sum() - c) / (2.0 * math.pi)), math.floor((hi.sum() - c) / (2.0 * math.pi))
+        return sense, lo, hi, [c + 2.0 * math.pi * k for k in range(k_lo, k_hi + 1)]
+
+    def _scattered(self, T: np.ndarray, ref: np.ndarray, w) -> list[np.ndarray]:
+        """Return the solutions polished from seeds spread over the aligned corner's family, descended.
+
+        At the corner (:meth:`_aligned_seeds`) the ideal arm's solutions are a 3-dimensional
+        family (θ2 = θ4 = θ6 = 0, Σ φ_j = c + 2πk), the real arm's only a curve in it (where its
+        tilted axes' residuals, ~the deviation, are met by the even joints) and, T being at
+        the border of the reach, only the arcs of it where the real reach is at least |W − S|:
+        elsewhere Newton stops at a local maximum of the reach, short of the pose by ~1e-11 m.
+        The seeds are :data:`_SCATTER` points of each sum's slice of the box (a seeded, fixed
+        sequence); those that polish onto T are descended toward ref. Empty off the corner.
+        """
+        corner = self._corner(T)
+        if corner is None:
+            return []
+        sense, lo, hi, goals = corner
+        rng = np.random.default_rng(_SCATTER)
+        odd = np.arange(0, 7, 2)
+        found = []
+        for goal in goals:
+            phi = rng.uniform(lo, hi, (_SCATTER, 4))
+            phi[:, 3] = goal - phi[:, :3].sum(1)
+            phi = phi[(phi[:, 3] >= lo[3]) & (phi[:, 3] <= hi[3])]
+            for x in phi:
+                seed = np.zeros(7)
+                seed[odd] = sense * x
+                p, err = self._polish(T, seed)
+                if err > _POLISHED_TOL:
+                    continue
+                p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
+                p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
+                if self._passes(T, p[None])[0]:
+                    found.append(p)
+        return found
 
     def _widened(self):
         """Return the ideal arm's closed form with its ranges widened, or None (built at first use).

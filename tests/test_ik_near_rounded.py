@@ -1,0 +1,201 @@
+"""``analytic(arm)`` on iiwa 14 URDFs with rounded constants and link offsets, elbow stretched.
+
+The arms are pybullet's iiwa 14 (:mod:`test_ik_srs_rounded`'s joints) with the π-constants and
+limits rounded to 5 … 11 decimals and every joint origin moved by a seeded offset of up to
+1e-4 m: ``analytic`` answers them with :class:`planner.ik.near.NearIK` (or SrsIK where
+the rounding is within the exact recognizer's 1e-9). The poses are T = fk(q) with the elbow
+stretched (|θ4| ≤ 1e-6) and, at the aligned corner, θ2, θ6 ≈ 0 as well, so q is a known
+solution within the limits. The truths: the arm's own Pinocchio FK and q itself.
+
+- ``nearest(T, q_ref)`` answers (no SolverError, NotConverged or Unreachable), reproduces T to
+  1e-11 (SrsIK: its documented 1e-9) within the limits and is no farther from q_ref than q
+  (+ 1e-6 rad: it is the locally nearest solution from the best seed, not a proved global one);
+- ``intervals(T)`` contains q's arm angle (within 1e-3 rad: NearIK's intervals are the ideal
+  arm's, marked approximate, and differ from the real arm's near their ends);
+- at the aligned corner an answer is verified the same way, and a failure is NotConverged
+  saying that the pose is at the corner (the real solutions there lie on short arcs of
+  ~1e-4 rad basins that the seeds do not always reach).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import derandomized
+from hypothesis import given
+from hypothesis import strategies as st
+from test_ik_srs_rounded import _LIMITS_DEG, _PYBULLET_JOINTS, _TIP, _num
+
+import planner as pl
+from planner.errors import NotConverged
+from planner.ik import analytic
+from planner.ik.near import NearIK
+
+FAST = derandomized(6)
+SLOW = derandomized(200)
+OFFSETS = (0.0, 1e-6, 1e-5, 1e-4)  # m: the largest link offset of an arm
+
+
+def rounded_urdf(digits: int, offsets: np.ndarray) -> str:
+    """The iiwa 14 in pybullet's form, constants rounded to ``digits`` decimals, origins moved by offsets.
+
+    ``offsets`` (7, 3) [m]: added to each joint's origin xyz.
+    """
+    out = ['<?xml version="1.0"?>', '<robot name="lbr_iiwa">', '<link name="lbr_iiwa_link_0"/>']
+    for i, ((r, p, y), xyz) in enumerate(_PYBULLET_JOINTS):
+        rpy = " ".join(_num(k * math.pi / 2, digits) for k in (r, p, y))
+        origin = " ".join(repr(float(v)) for v in np.array(xyz.split(), dtype=float) + offsets[i])
+        lim = _num(math.radians(_LIMITS_DEG[i]), digits)
+        out += [
+            f'<link name="lbr_iiwa_link_{i + 1}"/>',
+            f'<joint name="lbr_iiwa_joint_{i + 1}" type="revolute">'
+            f'<parent link="lbr_iiwa_link_{i}"/><child link="lbr_iiwa_link_{i + 1}"/>'
+            f'<origin rpy="{rpy}" xyz="{origin}"/><axis xyz="0 0 1"/>'
+            f'<limit effort="300" lower="-{lim}" upper="{lim}" velocity="10"/></joint>',
+        ]
+    out += [
+        '<link name="tool0"/>',
+        '<joint name="tool0_joint" type="fixed"><parent link="lbr_iiwa_link_7"/><child link="tool0"/>'
+        f'<origin rpy="0 0 0" xyz="{_TIP}"/></joint>',
+        "</robot>",
+    ]
+    return "\n".join(out)
+
+
+_ARMS: dict = {}
+
+
+@pytest.fixture(scope="module")
+def rounded(tmp_path_factory):
+    """rounded(digits, scale, seed) → (arm, analytic(arm)); offsets uniform in ±scale [m]."""
+    folder = tmp_path_factory.mktemp("near_rounded")
+
+    def make(digits: int, scale: float, seed: int):
+        key = (digits, scale, seed)
+        if key not in _ARMS:
+            offsets = np.random.default_rng(seed).uniform(-scale, scale, (7, 3))
+            path = folder / f"iiwa_{digits}_{scale:g}_{seed}.urdf"
+            path.write_text(rounded_urdf(digits, offsets))
+            arm = pl.robots.from_urdf(str(path), tip="tool0")
+            _ARMS[key] = (arm, analytic(arm))
+        return _ARMS[key]
+
+    return make
+
+
+def pose_error(arm, q, T) -> float:
+    F = arm.fk(q)
+    return max(float(np.linalg.norm(F[:3, 3] - T[:3, 3])), float(np.abs(F[:3, :3] - T[:3, :3]).max()))
+
+
+def assert_verified(arm, ik, T, s):
+    """Check that s is within the limits and reproduces T: to 1e-11 (NearIK) or SrsIK's 1e-9."""
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper), s.tolist()
+    assert pose_error(arm, s, T) <= (1e-11 if isinstance(ik, NearIK) else 1e-9)
+
+
+@st.composite
+def stretched(draw, corner: bool):
+    """Draw (digits, scale, seed, u, q4, u_ref): an arm and q (θ4 = q4, |q4| ≤ 1e-6), q_ref by fractions u."""
+    digits = draw(st.integers(5, 11))
+    scale = draw(st.sampled_from(OFFSETS))
+    seed = draw(st.integers(0, 3))
+    u = np.array(draw(st.lists(st.floats(0.02, 0.98), min_size=7, max_size=7)))
+    q4 = draw(st.floats(-1e-6, 1e-6))
+    u_ref = np.array(draw(st.lists(st.floats(0.02, 0.98), min_size=7, max_size=7)))
+    q2 = draw(st.floats(-1e-9, 1e-9)) if corner else None
+    return digits, scale, seed, u, q4, u_ref, q2
+
+
+def configurations(arm, u, q4, u_ref, q2):
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    q = lo + u * (hi - lo)
+    q[3] = q4
+    if q2 is not None:
+        q[1], q[5] = q2, 0.0
+    return q, lo + u_ref * (hi - lo)
+
+
+def stretched_check(rounded, case):
+    digits, scale, seed, u, q4, u_ref, q2 = case
+    arm, ik = rounded(digits, scale, seed)
+    q, q_ref = configurations(arm, u, q4, u_ref, q2)
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert_verified(arm, ik, T, s)
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-6, (q.tolist(), q_ref.tolist())
+    ivs = ik.intervals(T)
+    psi = ik.arm_angle(q)[0]
+    assert any(lo - 1e-3 <= psi <= hi + 1e-3 for lo, hi in ivs), (psi, list(ivs))
+
+
+def corner_check(rounded, case):
+    digits, scale, seed, u, q4, u_ref, q2 = case
+    arm, ik = rounded(digits, scale, seed)
+    q, q_ref = configurations(arm, u, q4, u_ref, q2)
+    T = arm.fk(q)
+    try:
+        s = ik.nearest(T, q_ref)
+    except NotConverged as e:
+        assert "aligned corner" in str(e)
+        return
+    assert_verified(arm, ik, T, s)
+
+
+@FAST
+@given(case=stretched(corner=False))
+def test_stretched_elbow(rounded, case):
+    stretched_check(rounded, case)
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=stretched(corner=False))
+def test_stretched_elbow_many(rounded, case):
+    stretched_check(rounded, case)
+
+
+@FAST
+@given(case=stretched(corner=True))
+def test_aligned_corner(rounded, case):
+    corner_check(rounded, case)
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=stretched(corner=True))
+def test_aligned_corner_many(rounded, case):
+    corner_check(rounded, case)
+
+
+def test_intervals_beyond_the_ideal_reach(rounded):
+    """6 decimals, no offset: T = fk(q) lies 6.5e-9 m beyond the ideal arm's reach; intervals had [].
+
+    They are now the intervals of T moved just within it and contain q's arm angle.
+    """
+    arm, ik = rounded(6, 0.0, 0)
+    q = np.array([-2.204108988343237, -0.0030248825894707565, 0.6023034339399178, -7.40452101201404e-07,
+                  -2.089248862987227, 1.793686050866166, -2.6241512066345134])  # fmt: skip
+    T = arm.fk(q)
+    assert ik.ideal.intervals(T) == []
+    psi = ik.arm_angle(q)[0]
+    ivs = ik.intervals(T)
+    assert ivs.approximate and any(lo <= psi <= hi for lo, hi in ivs)
+    assert any(any(lo <= psi <= hi for lo, hi in per) for per in ik.branch_intervals(T))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_corner_pose_that_raised(rounded, seed):
+    """5 decimals, no offset, at the corner: nearest raised SolverError ("please report this pose").
+
+    The real solutions there lie in basins of ~1e-4 rad: the seeds spread over the corner's
+    family find one, and the answer reproduces T within the limits (it is not always as near
+    q_ref as q: for seed 1, 7.174 against q's 7.160).
+    """
+    arm, ik = rounded(5, 0.0, 0)
+    q = np.array([-2.1796242468016587, 1e-09, 1.6917303365054668, -1.9672755222296496e-07,
+                  1.5949238759121833, 0.0, -2.1438463015562634])  # fmt: skip
+    T = arm.fk(q)
+    q_ref = np.random.default_rng(seed).uniform(arm.lower, arm.upper)
+    s = ik.nearest(T, q_ref)
+    assert_verified(arm, ik, T, s)
