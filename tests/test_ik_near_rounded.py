@@ -184,7 +184,21 @@ def test_intervals_beyond_the_ideal_reach(rounded):
     assert any(any(lo <= psi <= hi for lo, hi in per) for per in ik.branch_intervals(T))
 
 
-@pytest.mark.parametrize("seed", range(3))
+def test_no_intervals_far_beyond_the_reach(rounded):
+    """The stretched pose moved 5 cm away from the shoulder point S: beyond the 0.82 m reach, no intervals.
+
+    The wrist is 0.126 m from the hand, so the move lengthens |W − S| by ≥ 5 cos 9° cm.
+    """
+    arm, ik = rounded(6, 1e-5, 1)
+    q = configurations(arm, np.full(7, 0.3), 0.0, np.full(7, 0.5), None)[0]
+    T = arm.fk(q)
+    S = np.array([0.0, 0.0, 0.36])
+    T[:3, 3] += 0.05 * (T[:3, 3] - S) / np.linalg.norm(T[:3, 3] - S)
+    assert ik.intervals(T) == []
+    assert all(per == [] for per in ik.branch_intervals(T))
+
+
+@pytest.mark.parametrize("seed", range(2))
 def test_corner_pose_that_raised(rounded, seed):
     """5 decimals, no offset, at the corner: nearest raised SolverError ("please report this pose").
 

@@ -40,7 +40,15 @@ farther from every structure get the numeric IK (:func:`planner.ik.solve_numeric
 
 Intervals are the ideal arm's (:class:`ApproximateIntervals`, ``approximate`` True): the
 real arm's feasible set differs from them by about the solutions' motion ‖J⁺‖ η, near the
-interval ends.
+interval ends. A pose at the stretched elbow can lie just beyond the ideal arm's reach and
+within the real one's (pybullet's iiwa with π/2 written to 6 decimals: 6.5e-9 m beyond):
+within 4 δ of it, the intervals are those of the pose moved just within the ideal reach.
+
+At the aligned corner of an SRS arm (elbow stretched, θ2 = θ6 = 0) the real arm's solutions
+lie on short arcs at the border of its reach, each a basin of ~1e-4 rad on an arm 1e-4 m off
+its structure; elsewhere Newton stops ~1e-11 m short of the pose, at a local maximum of the
+reach. ``nearest`` spreads seeds over the corner's family when its other seeds all fail, and
+raises NotConverged (saying so, not a proof of unreachability) when these fail too.
 """
 
 from __future__ import annotations
@@ -79,6 +87,7 @@ _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that st
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
 _PIN = 0.3  # rad: an aligned-corner seed's odd joints this near a limit are also tried on it (_pinned)
 _ON_BOUND = 1e-9  # rad: a joint this near its bound is on it (what settle could gain there is less)
+_REACH_GAIN = 4.0  # intervals: a pose this times the deviation [m] beyond the ideal reach is pulled in
 _SCATTER = 128  # seeds per sum of the aligned corner's family (_scattered)
 _SETTLE_NEAR = 1e-3  # rad: an answer with a joint this near a bound (not on it) is settled (_settled)
 
@@ -396,6 +405,7 @@ class NearIK:
         self._wide: list = []  # [] before the first use, then [the widened ideal solver or None]
         self._polisher = Polisher(arm)
         self._axis = _aligned_axis(arm) if near.kind == "srs" else None
+        self._reach_slack = _REACH_GAIN * near.deviation + 1e-12
         reach = float(sum(np.linalg.norm(j.placement[:3, 3]) for j in arm.joints))
         self._gain = (
             _DEFECT_GAIN * (reach + float(np.linalg.norm(arm.tip_placement[:3, 3])) + 1.0),
@@ -507,13 +517,14 @@ class NearIK:
         """Return the ideal arm's feasible parameter intervals, marked approximate.
 
         An :class:`ApproximateIntervals` of (lo, hi) [rad]. Where the ideal arm has none because
-        T lies beyond its reach (an SRS pose at the stretched elbow, which the real arm's reach,
-        differing by up to the deviation, can still contain), those of T moved just within it
-        (:meth:`_within_reach`).
+        T lies beyond its reach by at most :data:`_REACH_GAIN` times the deviation (an SRS pose
+        at the stretched elbow, which the real arm's reach, its shoulder and wrist points off
+        the ideal ones by up to ~2δ each, can still contain), those of T moved just within it
+        (:meth:`_within_reach`); farther beyond, none.
         """
         T = _pose(T)
         ivs = self.ideal.intervals(T, branch=branch)
-        pulled = None if ivs else self._within_reach(T)
+        pulled = None if ivs else self._within_reach(T, most=self._reach_slack)
         if pulled is not None:
             ivs = self.ideal.intervals(pulled, branch=branch)
         return ApproximateIntervals(ivs)
@@ -528,7 +539,7 @@ class NearIK:
             raise AttributeError(f"{type(self.ideal).__name__} has no branch_intervals")
         T = _pose(T)
         out = per(T)
-        pulled = None if any(out) else self._within_reach(T)
+        pulled = None if any(out) else self._within_reach(T, most=self._reach_slack)
         if pulled is not None:
             out = per(pulled)
         return [ApproximateIntervals(ivs) for ivs in out]
@@ -911,12 +922,13 @@ class NearIK:
             out.append(pose)
         return out
 
-    def _within_reach(self, T: np.ndarray) -> np.ndarray | None:
+    def _within_reach(self, T: np.ndarray, *, most: float = math.inf) -> np.ndarray | None:
         """Return T moved just within the ideal SRS arm's reach (None: within it, or not SRS).
 
         Near the stretched elbow the ideal arm's reach differs from the real one's by up to
         the deviation: the hand is moved along the shoulder–wrist line until its wrist centre
         is 1e-12 inside the ideal elbow's range, so that the ideal arm's nearest seeds there.
+        None also where that move would be longer than ``most`` [m].
         """
         if self.structure != "srs":
             return None
@@ -926,7 +938,7 @@ class NearIK:
         d = float(np.linalg.norm(W - form.S))
         lo, hi = self.ideal._reach
         target = min(max(d, lo + 1e-12), hi - 1e-12)
-        if target == d or d == 0.0:
+        if target == d or d == 0.0 or abs(target - d) > most:
             return None
         out = np.array(T, dtype=float)
         out[:3, 3] += (target - d) * (W - form.S) / d
