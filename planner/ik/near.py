@@ -457,12 +457,15 @@ class NearIK:
         """Return the numeric IK's answer from q_ref, polished and checked.
 
         Where Newton's polish stalls on it (a singular root), :meth:`Polisher.finish` from it,
-        then from q_ref; SolverError when none passes the check. Its Unreachable (a proof) and
-        NotConverged pass on.
+        then from q_ref; NotConverged (saying why, :meth:`_not_converged`) when none passes the
+        check or the numeric IK does not converge. Its Unreachable (a proof) passes on.
         """
         from planner.ik.numeric import solve_numeric
 
-        q = solve_numeric(self.arm, T, q_ref, closed_form=False)
+        try:
+            q = solve_numeric(self.arm, T, q_ref, closed_form=False)
+        except NotConverged as e:
+            raise self._not_converged(T, f"the numeric IK did not converge: {e}") from e
         q = self._polisher.descend(T, q, q_ref, weights=weights, tol=0.1 * POSE_TOL)
         fixed = self._polished(T, q[None], hold=False)
         if len(fixed):
@@ -473,18 +476,20 @@ class NearIK:
             if self._passes(T, p[None])[0]:
                 return p
             closest = min(closest, float(self._polisher.pose_error(T, p[None])[0]))
-        corner = self._corner(T) is not None
-        raise NotConverged(
+        raise self._not_converged(T, f"the closest reached misses it by {closest:.1e} m/rad")
+
+    def _not_converged(self, T: np.ndarray, detail: str) -> NotConverged:
+        """Return the NotConverged of a pose no seed solved, saying why (at the aligned corner)."""
+        corner = (
+            ": the pose is at the aligned corner (elbow stretched, θ2 = θ6 = 0), where the real "
+            "arm's solutions lie on short arcs at the border of its reach (each a basin of ~1e-4 "
+            "rad on an arm 1e-4 off its structure) and elsewhere Newton stops short of the pose"
+            if self._corner(T) is not None
+            else ""
+        )
+        return NotConverged(
             f"NearIK: no configuration of {self.arm.name} reproducing this pose to 1e-12 was found "
-            f"(the closest reached misses it by {closest:.1e} m/rad)"
-            + (
-                ": the pose is at the aligned corner (elbow stretched, θ2 = θ6 = 0), where the real "
-                "arm's solutions lie on short arcs at the border of its reach (each a basin of "
-                "~1e-4 rad on an arm 1e-4 off its structure) and elsewhere Newton stops short "
-                "of the pose; not a proof that it is unreachable"
-                if corner
-                else "; not a proof that it is unreachable"
-            ),
+            f"({detail}){corner}; not a proof that it is unreachable",
             status="not converged",
             solver="NearIK",
         )
