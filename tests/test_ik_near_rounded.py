@@ -232,3 +232,16 @@ def test_corner_pose_that_raised(rounded, seed):
     q_ref = np.random.default_rng(seed).uniform(arm.lower, arm.upper)
     s = ik.nearest(T, q_ref)
     assert_verified(arm, ik, T, s)
+
+
+def test_nearest_no_farther_than_the_known_solution(rounded):
+    """6 decimals, no offset, elbow stretched to 4e-8: nearest was 2.609 from q_ref, q 2.537 (issue 18)."""
+    arm, ik = rounded(6, 0.0, 0)
+    q = np.array([0.45591240995628945, 0.0566990754049268, 0.7573167499928375, -4.1961147073588494e-08,
+                  -0.9682529322192086, 0.5930454308949633, -2.5449161958344373])  # fmt: skip
+    q_ref = np.array([-0.279961089311191, -1.201217757481674, 0.4040439845158601, 0.711756350754305,
+                      -2.2252165685795884, -0.8503974682637367, -2.6754359906528995])  # fmt: skip
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert_verified(arm, ik, T, s)
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-6
