@@ -40,7 +40,15 @@ farther from every structure get the numeric IK (:func:`planner.ik.solve_numeric
 
 Intervals are the ideal arm's (:class:`ApproximateIntervals`, ``approximate`` True): the
 real arm's feasible set differs from them by about the solutions' motion ‖J⁺‖ η, near the
-interval ends.
+interval ends. A pose at the stretched elbow can lie just beyond the ideal arm's reach and
+within the real one's (pybullet's iiwa with π/2 written to 6 decimals: 6.5e-9 m beyond):
+within 4 δ of it, the intervals are those of the pose moved just within the ideal reach.
+
+At the aligned corner of an SRS arm (elbow stretched, θ2 = θ6 = 0) the real arm's solutions
+lie on short arcs at the border of its reach, each a basin of ~1e-4 rad on an arm 1e-4 m off
+its structure; elsewhere Newton stops ~1e-11 m short of the pose, at a local maximum of the
+reach. ``nearest`` spreads seeds over the corner's family when its other seeds all fail, and
+raises NotConverged (saying so, not a proof of unreachability) when these fail too.
 """
 
 from __future__ import annotations
@@ -53,7 +61,7 @@ import numpy as np
 import pinocchio as pin
 
 from planner._checks import as_matrix, as_pose, as_vector, check_count
-from planner.errors import InvalidInput, SolverError, Unreachable
+from planner.errors import InvalidInput, NotConverged, SolverError, Unreachable
 from planner.ik.polish import Polisher
 from planner.ik.srs.structure import joint_lines
 from planner.robots.arm import Arm
@@ -79,6 +87,8 @@ _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that st
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
 _PIN = 0.3  # rad: an aligned-corner seed's odd joints this near a limit are also tried on it (_pinned)
 _ON_BOUND = 1e-9  # rad: a joint this near its bound is on it (what settle could gain there is less)
+_REACH_GAIN = 4.0  # intervals: a pose this times the deviation [m] beyond the ideal reach is pulled in
+_SCATTER = 128  # seeds per sum of the aligned corner's family (_scattered)
 _SETTLE_NEAR = 1e-3  # rad: an answer with a joint this near a bound (not on it) is settled (_settled)
 
 
@@ -395,6 +405,7 @@ class NearIK:
         self._wide: list = []  # [] before the first use, then [the widened ideal solver or None]
         self._polisher = Polisher(arm)
         self._axis = _aligned_axis(arm) if near.kind == "srs" else None
+        self._reach_slack = _REACH_GAIN * near.deviation + 1e-12
         reach = float(sum(np.linalg.norm(j.placement[:3, 3]) for j in arm.joints))
         self._gain = (
             _DEFECT_GAIN * (reach + float(np.linalg.norm(arm.tip_placement[:3, 3])) + 1.0),
@@ -446,23 +457,40 @@ class NearIK:
         """Return the numeric IK's answer from q_ref, polished and checked.
 
         Where Newton's polish stalls on it (a singular root), :meth:`Polisher.finish` from it,
-        then from q_ref; SolverError when none passes the check. Its Unreachable (a proof) and
-        NotConverged pass on.
+        then from q_ref; NotConverged (saying why, :meth:`_not_converged`) when none passes the
+        check or the numeric IK does not converge. Its Unreachable (a proof) passes on.
         """
         from planner.ik.numeric import solve_numeric
 
-        q = solve_numeric(self.arm, T, q_ref, closed_form=False)
+        try:
+            q = solve_numeric(self.arm, T, q_ref, closed_form=False)
+        except NotConverged as e:
+            raise self._not_converged(T, f"the numeric IK did not converge: {e}") from e
         q = self._polisher.descend(T, q, q_ref, weights=weights, tol=0.1 * POSE_TOL)
         fixed = self._polished(T, q[None], hold=False)
         if len(fixed):
             return fixed[0]
+        closest = float(self._polisher.pose_error(T, q[None])[0])
         for start in (q, np.clip(q_ref, self.lower, self.upper)):  # stalled at a singular root
             p, _ = self._polisher.finish(T, start)
             if self._passes(T, p[None])[0]:
                 return p
-        raise SolverError(
-            "NearIK: the numeric IK's answer does not polish to 1e-12 on the arm, nor does undamped "
-            "Gauss–Newton from it or from q_ref; please report this pose",
+            closest = min(closest, float(self._polisher.pose_error(T, p[None])[0]))
+        raise self._not_converged(T, f"the closest reached misses it by {closest:.1e} m/rad")
+
+    def _not_converged(self, T: np.ndarray, detail: str) -> NotConverged:
+        """Return the NotConverged of a pose no seed solved, saying why (at the aligned corner)."""
+        corner = (
+            ": the pose is at the aligned corner (elbow stretched, θ2 = θ6 = 0), where the real "
+            "arm's solutions lie on short arcs at the border of its reach (each a basin of ~1e-4 "
+            "rad on an arm 1e-4 off its structure) and elsewhere Newton stops short of the pose"
+            if self._corner(T) is not None
+            else ""
+        )
+        return NotConverged(
+            f"NearIK: no configuration of {self.arm.name} reproducing this pose to 1e-12 was found "
+            f"({detail}){corner}; not a proof that it is unreachable",
+            status="not converged",
             solver="NearIK",
         )
 
@@ -493,16 +521,33 @@ class NearIK:
     def intervals(self, T, *, branch: int | None = None) -> ApproximateIntervals:
         """Return the ideal arm's feasible parameter intervals, marked approximate.
 
-        An :class:`ApproximateIntervals` of (lo, hi) [rad].
+        An :class:`ApproximateIntervals` of (lo, hi) [rad]. Where the ideal arm has none because
+        T lies beyond its reach by at most :data:`_REACH_GAIN` times the deviation (an SRS pose
+        at the stretched elbow, which the real arm's reach, its shoulder and wrist points off
+        the ideal ones by up to ~2δ each, can still contain), those of T moved just within it
+        (:meth:`_within_reach`); farther beyond, none.
         """
-        return ApproximateIntervals(self.ideal.intervals(T, branch=branch))
+        T = _pose(T)
+        ivs = self.ideal.intervals(T, branch=branch)
+        pulled = None if ivs else self._within_reach(T, most=self._reach_slack)
+        if pulled is not None:
+            ivs = self.ideal.intervals(pulled, branch=branch)
+        return ApproximateIntervals(ivs)
 
     def branch_intervals(self, T) -> list[ApproximateIntervals]:
-        """Per branch, the ideal arm's intervals, marked approximate (SRS arms only)."""
+        """Per branch, the ideal arm's intervals, marked approximate (SRS arms only).
+
+        Beyond the ideal arm's reach, those of T moved just within it (as :meth:`intervals`).
+        """
         per = getattr(self.ideal, "branch_intervals", None)
         if per is None:
             raise AttributeError(f"{type(self.ideal).__name__} has no branch_intervals")
-        return [ApproximateIntervals(ivs) for ivs in per(T)]
+        T = _pose(T)
+        out = per(T)
+        pulled = None if any(out) else self._within_reach(T, most=self._reach_slack)
+        if pulled is not None:
+            out = per(pulled)
+        return [ApproximateIntervals(ivs) for ivs in out]
 
     def solve_all(self, T, *, per_interval: int = 9) -> np.ndarray:
         """Solutions spread over the ideal arm's intervals, each polished and checked: (m, 7).
@@ -537,7 +582,9 @@ class NearIK:
         intervals' ends and middles (the nearest polished, the nearest of those descended), the
         local solve from q_ref, and at the aligned corner q_ref projected onto it
         (:meth:`_aligned_seeds`); the nearest that passes is returned. With none, the numeric
-        IK decides (:class:`Unreachable` only with its proof, else NotConverged). The answer is the
+        IK decides (:class:`Unreachable` only with its proof, else NotConverged). At the aligned
+        corner the seeds are also spread over the corner's family (:meth:`_scattered`) before the
+        numeric IK, whose failure there raises NotConverged saying so. The answer is the
         real arm's locally nearest solution from the best seed, not proved its global nearest
         (benchmarks/ik_near.md counts how often the numeric IK's local answer was nearer).
         """
@@ -624,6 +671,7 @@ class NearIK:
                     p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
                     if self._passes(T, p[None])[0]:
                         found.append(p)
+        found = found or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
         if found:
             return self._settled(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w, doubtful=True)
         return self._numeric(T, ref, w)
@@ -669,26 +717,14 @@ class NearIK:
         ~its deviation from these, and its polish stalls there (a singular root:
         :meth:`Polisher.finish`). Empty for other poses and arms.
         """
-        if self._axis is None:
+        corner = self._corner(T)
+        if corner is None:
             return []
-        u, sense, M0, p0 = self._axis
-        R = T[:3, :3] @ M0[:3, :3].T
-        skew = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-        c = math.atan2(float(u @ skew), 0.5 * (float(np.trace(R)) - 1.0))
-        K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
-        turn = np.eye(3) + math.sin(c) * K + (1.0 - math.cos(c)) * (K @ K)  # Rodrigues: about u by c
-        hand = turn @ (M0[:3, 3] - p0) + p0
-        if max(float(np.abs(turn - R).max()), float(np.linalg.norm(hand - T[:3, 3]))) > _ALIGNED:
-            return []  # T is no turn of M0 about the line: not at the corner
+        sense, lo, hi, goals = corner
         odd = np.arange(0, 7, 2)
-        lo = np.minimum(sense * self.lower[odd], sense * self.upper[odd])
-        hi = np.maximum(sense * self.lower[odd], sense * self.upper[odd])
         r = np.clip(sense * ref[odd], lo, hi)
         out = []
-        # every turn c + 2πk the odd joints' sum reaches (four ranges of ~2.6π: |k| ≤ 2 on the iiwa)
-        k_lo, k_hi = math.ceil((lo.sum() - c) / (2.0 * math.pi)), math.floor((hi.sum() - c) / (2.0 * math.pi))
-        for k in range(k_lo, k_hi + 1):
-            goal = c + 2.0 * math.pi * k
+        for goal in goals:
             a, b = float((lo - r).min()), float((hi - r).max())  # Δ brackets the sum's root
             for _ in range(60):
                 mid = 0.5 * (a + b)
@@ -698,6 +734,65 @@ class NearIK:
             if self._polisher.pose_error(T, x[None])[0] <= _ALIGNED:
                 out.append(x)
         return out
+
+    def _corner(self, T: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[float]] | None:
+        """Return (s, lo, hi, goals) when T is within :data:`_ALIGNED` of a turn of M0 about the line.
+
+        s (4,) the odd axes' senses along u, [lo, hi] (4,) the ranges of φ_j = s_j θ_j [rad],
+        goals the sums Σ φ_j = c + 2πk within them (:meth:`_aligned_seeds`); None for other
+        poses and arms.
+        """
+        if self._axis is None:
+            return None
+        u, sense, M0, p0 = self._axis
+        R = T[:3, :3] @ M0[:3, :3].T
+        skew = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+        c = math.atan2(float(u @ skew), 0.5 * (float(np.trace(R)) - 1.0))
+        K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+        turn = np.eye(3) + math.sin(c) * K + (1.0 - math.cos(c)) * (K @ K)  # Rodrigues: about u by c
+        hand = turn @ (M0[:3, 3] - p0) + p0
+        if max(float(np.abs(turn - R).max()), float(np.linalg.norm(hand - T[:3, 3]))) > _ALIGNED:
+            return None  # T is no turn of M0 about the line: not at the corner
+        odd = np.arange(0, 7, 2)
+        lo = np.minimum(sense * self.lower[odd], sense * self.upper[odd])
+        hi = np.maximum(sense * self.lower[odd], sense * self.upper[odd])
+        # every turn c + 2πk the odd joints' sum reaches (four ranges of ~2.6π: |k| ≤ 2 on the iiwa)
+        k_lo, k_hi = math.ceil((lo.sum() - c) / (2.0 * math.pi)), math.floor((hi.sum() - c) / (2.0 * math.pi))
+        return sense, lo, hi, [c + 2.0 * math.pi * k for k in range(k_lo, k_hi + 1)]
+
+    def _scattered(self, T: np.ndarray, ref: np.ndarray, w) -> list[np.ndarray]:
+        """Return the solutions polished from seeds spread over the aligned corner's family, descended.
+
+        At the corner (:meth:`_aligned_seeds`) the ideal arm's solutions are a 3-dimensional
+        family (θ2 = θ4 = θ6 = 0, Σ φ_j = c + 2πk), the real arm's only a curve in it (where its
+        tilted axes' residuals, ~the deviation, are met by the even joints) and, T being at
+        the border of the reach, only the arcs of it where the real reach is at least |W − S|:
+        elsewhere Newton stops at a local maximum of the reach, short of the pose by ~1e-11 m.
+        The seeds are :data:`_SCATTER` points of each sum's slice of the box (a seeded, fixed
+        sequence); those that polish onto T are descended toward ref. Empty off the corner.
+        """
+        corner = self._corner(T)
+        if corner is None:
+            return []
+        sense, lo, hi, goals = corner
+        rng = np.random.default_rng(_SCATTER)
+        odd = np.arange(0, 7, 2)
+        found = []
+        for goal in goals:
+            phi = rng.uniform(lo, hi, (_SCATTER, 4))
+            phi[:, 3] = goal - phi[:, :3].sum(1)
+            phi = phi[(phi[:, 3] >= lo[3]) & (phi[:, 3] <= hi[3])]
+            for x in phi:
+                seed = np.zeros(7)
+                seed[odd] = sense * x
+                p, err = self._polish(T, seed)
+                if err > _POLISHED_TOL:
+                    continue
+                p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
+                p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
+                if self._passes(T, p[None])[0]:
+                    found.append(p)
+        return found
 
     def _widened(self):
         """Return the ideal arm's closed form with its ranges widened, or None (built at first use).
@@ -832,12 +927,13 @@ class NearIK:
             out.append(pose)
         return out
 
-    def _within_reach(self, T: np.ndarray) -> np.ndarray | None:
+    def _within_reach(self, T: np.ndarray, *, most: float = math.inf) -> np.ndarray | None:
         """Return T moved just within the ideal SRS arm's reach (None: within it, or not SRS).
 
         Near the stretched elbow the ideal arm's reach differs from the real one's by up to
         the deviation: the hand is moved along the shoulder–wrist line until its wrist centre
         is 1e-12 inside the ideal elbow's range, so that the ideal arm's nearest seeds there.
+        None also where that move would be longer than ``most`` [m].
         """
         if self.structure != "srs":
             return None
@@ -847,7 +943,7 @@ class NearIK:
         d = float(np.linalg.norm(W - form.S))
         lo, hi = self.ideal._reach
         target = min(max(d, lo + 1e-12), hi - 1e-12)
-        if target == d or d == 0.0:
+        if target == d or d == 0.0 or abs(target - d) > most:
             return None
         out = np.array(T, dtype=float)
         out[:3, 3] += (target - d) * (W - form.S) / d
