@@ -14,6 +14,12 @@ from hypothesis import HealthCheck, settings
 
 import planner as pl
 
+# The property tests draw the same cases on every run, as a regression suite should (a red run
+# is a change of the code, not of the draw); PLANNER_HYPOTHESIS=explore draws new cases.
+settings.register_profile("repeatable", derandomize=True, database=None)
+settings.register_profile("explore")
+settings.load_profile("explore" if os.environ.get("PLANNER_HYPOTHESIS") == "explore" else "repeatable")
+
 #: The arm, start and target of a small HOAP-2 hand-position reach (4 joints): the sections
 #: that the tests' own problem files share (each adds its name, [vite], controllers, ...).
 HOAP2_REACH = """[robot]
