@@ -17,14 +17,12 @@ solution within the limits. The truths: the arm's own Pinocchio FK and q itself.
   ~1e-4 rad basins that the seeds do not always reach).
 """
 
-import math
-
 import numpy as np
 import pytest
 from conftest import derandomized
 from hypothesis import given
 from hypothesis import strategies as st
-from test_ik_srs_rounded import _LIMITS_DEG, _PYBULLET_JOINTS, _TIP, _num
+from test_ik_srs_rounded import iiwa_urdf
 
 import planner as pl
 from planner.errors import NotConverged
@@ -34,32 +32,6 @@ from planner.ik.near import NearIK
 FAST = derandomized(6)
 SLOW = derandomized(200)
 OFFSETS = (0.0, 1e-6, 1e-5, 1e-4)  # m: the largest link offset of an arm
-
-
-def rounded_urdf(digits: int, offsets: np.ndarray) -> str:
-    """The iiwa 14 in pybullet's form, constants rounded to ``digits`` decimals, origins moved by offsets.
-
-    ``offsets`` (7, 3) [m]: added to each joint's origin xyz.
-    """
-    out = ['<?xml version="1.0"?>', '<robot name="lbr_iiwa">', '<link name="lbr_iiwa_link_0"/>']
-    for i, ((r, p, y), xyz) in enumerate(_PYBULLET_JOINTS):
-        rpy = " ".join(_num(k * math.pi / 2, digits) for k in (r, p, y))
-        origin = " ".join(repr(float(v)) for v in np.array(xyz.split(), dtype=float) + offsets[i])
-        lim = _num(math.radians(_LIMITS_DEG[i]), digits)
-        out += [
-            f'<link name="lbr_iiwa_link_{i + 1}"/>',
-            f'<joint name="lbr_iiwa_joint_{i + 1}" type="revolute">'
-            f'<parent link="lbr_iiwa_link_{i}"/><child link="lbr_iiwa_link_{i + 1}"/>'
-            f'<origin rpy="{rpy}" xyz="{origin}"/><axis xyz="0 0 1"/>'
-            f'<limit effort="300" lower="-{lim}" upper="{lim}" velocity="10"/></joint>',
-        ]
-    out += [
-        '<link name="tool0"/>',
-        '<joint name="tool0_joint" type="fixed"><parent link="lbr_iiwa_link_7"/><child link="tool0"/>'
-        f'<origin rpy="0 0 0" xyz="{_TIP}"/></joint>',
-        "</robot>",
-    ]
-    return "\n".join(out)
 
 
 _ARMS: dict = {}
@@ -75,7 +47,7 @@ def rounded(tmp_path_factory):
         if key not in _ARMS:
             offsets = np.random.default_rng(seed).uniform(-scale, scale, (7, 3))
             path = folder / f"iiwa_{digits}_{scale:g}_{seed}.urdf"
-            path.write_text(rounded_urdf(digits, offsets))
+            path.write_text(iiwa_urdf(digits, offsets))
             arm = pl.robots.from_urdf(str(path), tip="tool0")
             _ARMS[key] = (arm, analytic(arm))
         return _ARMS[key]

@@ -39,11 +39,16 @@ def _num(x: float, digits: int | None) -> str:
     return repr(float(x)) if digits is None else repr(round(float(x), digits))
 
 
-def iiwa_urdf(digits: int | None) -> str:
-    """The URDF text of the iiwa 14 in pybullet's form, π-constants rounded to ``digits`` decimals."""
+def iiwa_urdf(digits: int | None, offsets: np.ndarray | None = None) -> str:
+    """The URDF text of the iiwa 14 in pybullet's form, π-constants rounded to ``digits`` decimals.
+
+    ``offsets`` (7, 3) [m], when given, are added to each joint's origin xyz.
+    """
     out = ['<?xml version="1.0"?>', '<robot name="lbr_iiwa">', '<link name="lbr_iiwa_link_0"/>']
     for i, ((r, p, y), xyz) in enumerate(_PYBULLET_JOINTS):
         rpy = " ".join(_num(k * math.pi / 2, digits) for k in (r, p, y))
+        if offsets is not None:
+            xyz = " ".join(repr(float(v)) for v in np.array(xyz.split(), dtype=float) + offsets[i])
         lim = _num(math.radians(_LIMITS_DEG[i]), digits)
         out += [
             f'<link name="lbr_iiwa_link_{i + 1}"/>',
