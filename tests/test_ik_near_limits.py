@@ -89,6 +89,14 @@ def armar_tol(q) -> float:
     return 1e-9 + (0.0 if q[3] == 0.0 else 2.5e-14 / math.sin(q[3]) ** 2)
 
 
+def own_branch_holds(ik, T, q, *, tol: float) -> None:
+    """Assert that q's own branch (σ = +1: 0, −1: 1) holds q at q's θ1 (to tol) and in its intervals."""
+    Q, ok = ik.solve_batch(T[None], [q[0]])
+    own = [s for s in (0, 1) if ok[0, s] and np.abs(Q[0, s] - q).max() <= tol]
+    assert own, (q.tolist(), Q[0].tolist())
+    assert any(in_intervals(q[0], ik.intervals(T, branch=1 - 2 * s)) for s in own), q.tolist()
+
+
 def armar_check(arm, ik, case) -> None:
     u, edge, gap, noise = case
     q = configuration(arm, u, edge, gap)
@@ -102,10 +110,7 @@ def armar_check(arm, ik, case) -> None:
     if q[3] == 0.0:  # the stretched arm: θ1 = ψ only, θ3 + θ5 a family (both branches coincide)
         assert in_intervals(q[0], ik.intervals(T)), q.tolist()
     else:  # q's own branch (σ = +1: 0, −1: 1) has q at q's θ1, and its intervals hold that θ1
-        Q, ok = ik.solve_batch(T[None], [q[0]])
-        own = [s for s in (0, 1) if ok[0, s] and np.abs(Q[0, s] - q).max() < 1e-6]
-        assert own, (q.tolist(), Q[0].tolist())
-        assert any(in_intervals(q[0], ik.intervals(T, branch=1 - 2 * s)) for s in own), q.tolist()
+        own_branch_holds(ik, T, q, tol=1e-6)
     check_nearest(arm, ik, T, q, noise, arm.lower[0], arm.upper[0], 2001, armar_tol(q))
 
 
@@ -192,10 +197,7 @@ def shoulder_vertical_check(arm, ik, case) -> None:
         k = round(q[2] / math.pi)  # θ3 next to 0 or −π (its limits are not)
         q[2] = k * math.pi + math.copysign(math.asin(0.2), q[2] - k * math.pi)
     T = arm.fk(q)
-    Q, ok = ik.solve_batch(T[None], [q[0]])
-    own = [s for s in (0, 1) if ok[0, s] and np.abs(Q[0, s] - q).max() <= armar_tol(q)]
-    assert own, (q.tolist(), Q[0].tolist())
-    assert any(in_intervals(q[0], ik.intervals(T, branch=1 - 2 * s)) for s in own), q.tolist()
+    own_branch_holds(ik, T, q, tol=armar_tol(q))
     check_nearest(arm, ik, T, q, noise, arm.lower[0], arm.upper[0], 2001, armar_tol(q))
 
 
