@@ -189,6 +189,23 @@ static inline void place(const double *R, const double *p, const double *x, doub
     y[2] += p[2];
 }
 
+/* Column j (3) of the point Jacobian at the world point c: u_j × (c − o_j) for a revolute joint,
+   u_j for a prismatic one (u_j, o_j: joint j's world axis and origin, from kinematics). */
+static inline void point_column(const Model *m, const Work *w, int j, const double *c, double col[3])
+{
+    const double *wj = w->w + 3 * j, *oj = w->o + 3 * j;
+    if (m->revolute[j]) {
+        double r[3] = {c[0] - oj[0], c[1] - oj[1], c[2] - oj[2]};
+        col[0] = wj[1] * r[2] - wj[2] * r[1];
+        col[1] = wj[2] * r[0] - wj[0] * r[2];
+        col[2] = wj[0] * r[1] - wj[1] * r[0];
+    } else {
+        col[0] = wj[0];
+        col[1] = wj[1];
+        col[2] = wj[2];
+    }
+}
+
 /* The frames, the joint axes and origins, the sphere centres (and their Jacobians when jac),
    the poses of the arm's solids in the base frame when solids (the world's are their own:
    solid_frame); the witness points are placed lazily (points_of). */
@@ -231,19 +248,8 @@ static void kinematics(const Model *m, const double *q, Work *w, int jac, int so
             continue;
         for (int j = 0; j < n; j++) {
             double col[3] = {0.0, 0.0, 0.0};
-            if (j < js) {
-                const double *wj = w->w + 3 * j, *oj = w->o + 3 * j;
-                if (m->revolute[j]) { /* u_j × (c − o_j) */
-                    double r[3] = {c[0] - oj[0], c[1] - oj[1], c[2] - oj[2]};
-                    col[0] = wj[1] * r[2] - wj[2] * r[1];
-                    col[1] = wj[2] * r[0] - wj[0] * r[2];
-                    col[2] = wj[0] * r[1] - wj[1] * r[0];
-                } else {
-                    col[0] = wj[0];
-                    col[1] = wj[1];
-                    col[2] = wj[2];
-                }
-            }
+            if (j < js)
+                point_column(m, w, j, c, col);
             for (int a = 0; a < 3; a++)
                 w->Jc[(long)(3 * j + a) * S + s] = col[a];
         }
@@ -899,20 +905,8 @@ static void jacobian_row(const Model *m, Work *w, int i, const double *g, double
     double *col = w->Jc + 3 * n * src; /* the columns of sphere src: col[3 j + axis] */
     if (w->jstamp[src] == 0.0) {
         double c[3] = {w->c[src], w->c[S + src], w->c[2 * S + src]};
-        for (int j = 0; j < m->sphere_joint[src]; j++) {
-            const double *wj = w->w + 3 * j, *oj = w->o + 3 * j;
-            double *cj = col + 3 * j;
-            if (m->revolute[j]) {
-                double r[3] = {c[0] - oj[0], c[1] - oj[1], c[2] - oj[2]};
-                cj[0] = wj[1] * r[2] - wj[2] * r[1];
-                cj[1] = wj[2] * r[0] - wj[0] * r[2];
-                cj[2] = wj[0] * r[1] - wj[1] * r[0];
-            } else {
-                cj[0] = wj[0];
-                cj[1] = wj[1];
-                cj[2] = wj[2];
-            }
-        }
+        for (int j = 0; j < m->sphere_joint[src]; j++)
+            point_column(m, w, j, c, col + 3 * j);
         w->jstamp[src] = 1.0;
     }
     for (int j = lo; j < hi; j++)
