@@ -369,7 +369,6 @@ ALIGNED_OPEN = {
 }  # fmt: skip
 
 
-@pytest.mark.xfail(strict=True, reason="open: the aligned corner's nearest is not found (ALIGNED_OPEN)")
 @pytest.mark.parametrize("name", sorted(ALIGNED_OPEN))
 def test_near_aligned_open_cases(near_case, name):
     """nearest(fk(q), q_ref) at the aligned corner is no farther from q_ref than q (1e-8): open."""

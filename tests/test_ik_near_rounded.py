@@ -168,7 +168,6 @@ SHOULDER_ALIGNED = [
 ]
 
 
-@pytest.mark.xfail(strict=True, raises=NotConverged, reason="issue 18 family 3: shoulder triple aligned")
 @pytest.mark.parametrize("index", range(len(SHOULDER_ALIGNED)))
 def test_shoulder_aligned(rounded, index):
     """The stretched elbow with θ2 = 0 (not θ6): not yet solved (NotConverged)."""

@@ -62,6 +62,7 @@ import pinocchio as pin
 
 from planner._checks import as_matrix, as_pose, as_vector, check_count
 from planner.errors import InvalidInput, NotConverged, SolverError, Unreachable
+from planner.ik.aligned import aligned_sets, family_seeds, reduced_solve, slide, split
 from planner.ik.polish import Polisher
 from planner.ik.srs.structure import joint_lines
 from planner.robots.arm import Arm
@@ -90,6 +91,8 @@ _ON_BOUND = 1e-9  # rad: a joint this near its bound is on it (what settle could
 _REACH_GAIN = 4.0  # intervals: a pose this times the deviation [m] beyond the ideal reach is pulled in
 _SCATTER = 128  # seeds per sum of the aligned corner's family (_scattered)
 _SETTLE_NEAR = 1e-3  # rad: an answer with a joint this near a bound (not on it) is settled (_settled)
+_REDUCED_SCATTER = 4  # members drawn per turn of an aligned family, besides q_ref's projection (_reduced)
+_REDUCED_SLIDES = 3  # ... of whose solutions the nearest this many (distinct) are slid along their curves
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -621,7 +624,8 @@ class NearIK:
         # elbow angles), the nearest polished, the nearest of those descended
         found = [] if best is None else [best]
         grid = self._grid()
-        rows = []
+        rows: list[np.ndarray] = []
+        branches: list[np.ndarray] = []
         wide = self._widened()
         sources = [(self.ideal, pose) for pose in [target, *self._elbow_poses(T)]]
         sources += [] if wide is None else [(wide, T)]
@@ -631,11 +635,13 @@ class NearIK:
             except (InvalidInput, SolverError):
                 continue
             ends = [x for lo, hi in ivs for x in (lo, 0.5 * (lo + hi), hi)]
+            first = len(rows)
             for t in np.concatenate([grid, ends]):  # one pose at many parameters: coefficients reused
                 try:
                     rows.append(solver.solve(pose, float(t)))
                 except (InvalidInput, SolverError):
                     continue
+            branches += list(rows[first]) if len(rows) > first else []  # every branch, at one t
         seeds = np.clip(np.concatenate(rows), self.lower, self.upper) if rows else np.zeros((0, 7))
         gap = (seeds - ref) ** 2
         seeds = seeds[np.argsort(gap.sum(1) if w is None else gap @ w)]
@@ -671,6 +677,9 @@ class NearIK:
                     p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
                     if self._passes(T, p[None])[0]:
                         found.append(p)
+        members = [x for x in (seed, best) if x is not None] + found + self._aligned_seeds(T, ref)
+        members += branches
+        found += self._reduced(T, ref, w, members)
         found = found or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
         if found:
             return self._settled(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w, doubtful=True)
@@ -793,6 +802,55 @@ class NearIK:
                 if self._passes(T, p[None])[0]:
                     found.append(p)
         return found
+
+    def _reduced(self, T: np.ndarray, ref: np.ndarray, w, members: list[np.ndarray]) -> list[np.ndarray]:
+        """Return the solutions of the reduced problem at aligned axes (:mod:`planner.ik.aligned`).
+
+        For each distinct aligned family among ``members`` (configurations near T's solutions:
+        the elbow stretched and θ2 or θ6 near 0, :func:`aligned_sets`), its seeds
+        (:func:`family_seeds`: ref projected onto each turn of the family's sum, and
+        :data:`_REDUCED_SCATTER` drawn members per turn) are solved by the reduced iteration,
+        slid along the solution curve to the nearest to ref, descended, and kept when they pass
+        the check. Empty for other poses and structures.
+        """
+        if self.structure != "srs":
+            return []
+        search = self._polisher._search(T)
+        wv = np.ones(7) if w is None else np.maximum(w, 1e-9 * max(float(w.max()), 1e-300))
+        rng = np.random.default_rng(_REDUCED_SCATTER)
+        seen: set = set()
+        solved: list = []  # (distance, solution, family coordinates) of the converged seeds
+        starts: list[np.ndarray] = []
+        for x in members:
+            A = aligned_sets(x)
+            if A is None:
+                continue
+            omega = search.error_jacobian(x)[1][3:]
+            sense = np.sign(omega[:, int(np.flatnonzero(A)[0])] @ omega)
+            rest = ~A & ~np.isin(np.arange(7), [1, 3, 5])
+            key = (A.tobytes(), round(float(sense[A] @ x[A]) % (2.0 * math.pi), 2), *np.round(x[rest], 1))
+            if key in seen:
+                continue
+            seen.add(key)
+            lo, hi = self.lower, self.upper
+            for y in family_seeds(x, A, sense, ref, lo, hi, scatter=_REDUCED_SCATTER, rng=rng):
+                F = split(A, y, self.lower, self.upper)
+                p, err = reduced_solve(search, y, F, self.lower, self.upper, tol=0.1 * POSE_TOL)
+                if err <= _POLISHED_TOL:
+                    solved.append((_dist(p, ref, w), p, F))
+        solved.sort(key=lambda c: c[0])
+        out: list[np.ndarray] = []
+        for _d, p, F in solved:  # the nearest few distinct ones slid along their curves
+            if any(np.abs(p - o).max() <= 1e-6 for o in starts):
+                continue
+            starts.append(p)
+            p = slide(search, p, ref, wv, F, self.lower, self.upper, tol=0.1 * POSE_TOL)
+            p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
+            if self._passes(T, p[None])[0]:
+                out.append(p)
+            if len(starts) >= _REDUCED_SLIDES:
+                break
+        return out
 
     def _widened(self):
         """Return the ideal arm's closed form with its ranges widened, or None (built at first use).

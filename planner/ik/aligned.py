@@ -1,0 +1,293 @@
+"""The reduced problem of an arm near aligned axes: the elbow stretched, a triple of axes on one line.
+
+On an SRS arm with the elbow stretched (θ4 = 0) and θ2 = 0 (or θ6 = 0, or both), the odd
+axes A = {1, 3, 5} ({3, 5, 7}, or all four) lie on one line u, and the solutions of a pose
+there form the affine family Σ_{j∈A} s_j θ_j = c (s_j = ±1 the axes' senses along u), with
+the even joints between them at 0 and the rest fixed: 2-dimensional (one triple aligned) or
+3-dimensional (both, the **aligned corner**). The pose Jacobian J (6 × 7) has rank 5 (4)
+there: its columns cannot translate the hand along u (the reach), and at the corner not
+along one more direction of the twists of rotations about axes perpendicular to u.
+
+On an arm a deviation δ off that structure (:mod:`planner.ik.near`) the solutions are a
+curve near the family, J's smallest singular values are ~δ, and Newton's basin on the full
+system is only ~δ / L (L ≈ 1 m the Lipschitz constant of J): ~1e-4 rad for δ = 1e-4 m,
+where the family's seeds lie O(1) rad from the curve. This module eliminates the
+well-conditioned part (variable projection, Lyapunov–Schmidt):
+
+* the **family coordinates** a = θ_F, F = A without one dependent joint d (|F| = 1 or 2 free
+  parameters of the ideal family plus its transverse ones: F has |A| − 1 members);
+* the **range variables** b = the other joints, whose Jacobian columns J_b span J's range at
+  the family (σ_min(J_b) = O(1) unless the even axes are nearly parallel).
+
+For fixed a, the inner Gauss–Newton steps δb = J_b⁺ e drive e(a, b) onto the cokernel
+(e ⟂ range J_b); the outer steps are Gauss–Newton on the reduced residual r(a) = e(a, b(a))
+with the projected Jacobian D = (I − J_b J_b⁺) J_a (the Schur complement): r ~ δ and D ~ δ
+alike, so the outer iteration converges from O(1) away, where full Newton needs 1e-4. The
+zero set of r is the real arm's solution curve (2 equations in 3 unknowns at the corner,
+1 in 2 with one triple aligned).
+
+Along it, :func:`slide` minimizes Σ w_j (θ_j − r_j)² within the limits: steps along the
+curve's tangent (t_a the null vector of D, t = (t_a, −J_b⁺ J_a t_a)) by the secant on the
+directional derivative g = tᵀ W (q − q_ref), each restored onto r = 0 by the reduced
+iteration, kept when nearer; a step is cut where a joint meets its bound (the arc's end).
+
+Nothing here is a proof: every point returned is checked by its caller (pose error by the
+arm's own forward kinematics, the limits).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner.ik import numeric_lm
+
+__all__ = ["aligned_sets", "family_seeds", "reduced_solve", "slide", "split"]
+
+_SMALL = 1e-2  # rad: an even joint this near 0 aligns its neighbours' axes (at a seed of the family)
+_OUTER = 40  # most outer (family) steps of one reduced solve
+_INNER = 8  # most inner (range) Gauss–Newton steps per outer step
+_INNER_TOL = 1e-13  # max |δb| [rad] at which the inner iteration stops
+_HALVINGS = 8  # the outer step is halved at most this many times
+_PATIENCE = 3  # outer steps without halving ‖e‖ before the reduced solve stops (no zero of r near)
+_DAMP = 1e-30  # λ of the box least-squares steps (keeps them strictly convex)
+_MAX_STEP = 0.5  # rad: largest change of one joint in one step
+_SLIDE_ITERS = 40  # most steps of one slide
+_SLIDE_GAIN = 1e-14  # slide stops where the secant step would gain less than this [rad²]
+
+
+def aligned_sets(x: np.ndarray) -> np.ndarray | None:
+    """Return the aligned odd joints A (bool, (7,)) of a 7R SRS arm's configuration x, or None.
+
+    The elbow stretched (|θ4| ≤ 1e-2) and θ2 or θ6 (or both) within 1e-2 of 0: A = {1, 3, 5},
+    {3, 5, 7} or all four odd joints (0-based 0, 2, 4, 6). None otherwise.
+    """
+    small = np.abs(x) <= _SMALL
+    if not small[3] or not (small[1] or small[5]):
+        return None
+    A = np.zeros(7, dtype=bool)
+    A[[2, 4]] = True
+    A[0] = bool(small[1])
+    A[6] = bool(small[5])
+    return A
+
+
+def _even_between(A: np.ndarray) -> np.ndarray:
+    """Return the even joints between two members of A (bool, (7,)): those the family holds at 0."""
+    E = np.zeros(7, dtype=bool)
+    for j in (1, 3, 5):
+        E[j] = bool(A[j - 1] and A[j + 1])
+    return E
+
+
+def split(A: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Return the family coordinates F (bool, (7,)): A without its joint farthest from its bounds."""
+    margin = np.where(A, np.minimum(q - lower, upper - q), -np.inf)
+    F = A.copy()
+    F[int(np.argmax(margin))] = False
+    return F
+
+
+def _projector(Jb: np.ndarray) -> tuple[np.ndarray, float]:
+    """Return (Q, σ_min): an orthonormal basis Q (6, k) of range J_b and its smallest singular value."""
+    U, s, _ = np.linalg.svd(Jb, full_matrices=False)
+    return U, float(s[-1]) if s.size else 0.0
+
+
+def _step(J: np.ndarray, e: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
+    """Δ = argmin ‖J Δ − e‖ (the minimum-norm one) within lb ≤ Δ ≤ ub: lstsq, else the box step."""
+    d = np.linalg.lstsq(J, e, rcond=1e-12)[0]
+    if np.all(d >= lb) and np.all(d <= ub):
+        return d
+    return numeric_lm.box_lm_step(J, e, _DAMP * max(float(np.abs(J).max()), 1e-300) ** 2, lb, ub)
+
+
+def _inner(search, q: np.ndarray, b: np.ndarray, lower, upper) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Gauss–Newton on the range variables b from q within the limits: (q, e, J) at its end."""
+    e, J = search.error_jacobian(q)
+    err = float(np.linalg.norm(e))
+    for _ in range(_INNER):
+        lb, ub = np.maximum(lower[b] - q[b], -_MAX_STEP), np.minimum(upper[b] - q[b], _MAX_STEP)
+        db = _step(J[:, b], e, lb, ub)
+        if not np.all(np.isfinite(db)):
+            break
+        x = q.copy()
+        x[b] = np.clip(q[b] + db, lower[b], upper[b])
+        e_new, J_new = search.error_jacobian(x)
+        err_new = float(np.linalg.norm(e_new))
+        if not err_new <= err:
+            break
+        q, e, J, err = x, e_new, J_new, err_new
+        if float(np.abs(db).max()) <= _INNER_TOL:
+            break
+    return q, e, J
+
+
+def reduced_solve(
+    search, q: np.ndarray, F: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, tol: float
+) -> tuple[np.ndarray, float]:
+    """Solve e(q) = 0 from q by the reduced iteration (module docstring): (q, ‖e‖ [m, rad]).
+
+    ``search`` gives e and J (:class:`planner.ik.numeric_lm.Search`); F (7,) bool the family
+    coordinates; q stays within [lower, upper]. It stops at ‖e‖ ≤ ``tol``, where no halved
+    outer step lowers ‖e‖, after 3 outer steps without halving it, or after 40.
+    """
+    b = ~F
+    q = np.clip(np.array(q, dtype=float), lower, upper)
+    q, e, J = _inner(search, q, b, lower, upper)
+    err = float(np.linalg.norm(e))
+    milestone, since = err, 0
+    for _ in range(_OUTER):
+        if err <= tol or since >= _PATIENCE:
+            break
+        Q, _ = _projector(J[:, b])
+        D = J[:, F] - Q @ (Q.T @ J[:, F])
+        r = e - Q @ (Q.T @ e)
+        lb = np.maximum(lower[F] - q[F], -_MAX_STEP)
+        ub = np.minimum(upper[F] - q[F], _MAX_STEP)
+        da = _step(D, r, lb, ub)
+        if not np.all(np.isfinite(da)):
+            break
+        for _ in range(_HALVINGS):
+            x = q.copy()
+            x[F] = np.clip(q[F] + da, lower[F], upper[F])
+            x, e_new, J_new = _inner(search, x, b, lower, upper)
+            err_new = float(np.linalg.norm(e_new))
+            if err_new < err:
+                break
+            da = 0.5 * da
+        else:
+            break
+        q, e, J, err = x, e_new, J_new, err_new
+        since += 1
+        if err <= 0.5 * milestone:
+            milestone, since = err, 0
+    return q, err
+
+
+def _tangent(J: np.ndarray, F: np.ndarray) -> np.ndarray | None:
+    """Return the unit tangent t (7,) of the solution curve at a solution (module docstring), or None."""
+    b = ~F
+    Q, smin = _projector(J[:, b])
+    if not smin > 1e-8:
+        return None
+    D = J[:, F] - Q @ (Q.T @ J[:, F])
+    _, s, Vt = np.linalg.svd(D)
+    ta = Vt[-1]
+    if F.sum() > 1 and not s[-2] > 1e-12 * max(float(s[0]), 1e-300):
+        return None  # D of rank < |F| − 1: the curve is not one curve here
+    t = np.zeros(7)
+    t[F] = ta
+    t[b] = -np.linalg.lstsq(J[:, b], J[:, F] @ ta, rcond=None)[0]
+    return t / np.linalg.norm(t)
+
+
+def slide(
+    search,
+    q: np.ndarray,
+    q_ref: np.ndarray,
+    w: np.ndarray,
+    F: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    tol: float,
+) -> np.ndarray:
+    """Move the solution q along the solution curve to the nearest point to q_ref (module docstring).
+
+    Minimizes Σ w_j (q_j − r_j)² (w (7,) > 0) within [lower, upper]; each step is restored
+    onto e = 0 by :func:`reduced_solve` to ``tol`` and kept when nearer. Returns a solution
+    (‖e‖ ≤ tol) no farther from q_ref than q, or q itself.
+    """
+
+    def dist(x):
+        return float(w @ (x - q_ref) ** 2)
+
+    best, best_d = q, dist(q)
+    x, prev = q, None
+    for _ in range(_SLIDE_ITERS):
+        _, J = search.error_jacobian(x)
+        t = _tangent(J, F)
+        if t is None:
+            break
+        if prev is not None and t @ prev[2] < 0.0:
+            t = -t
+        g, h = float(t @ (w * (x - q_ref))), float(t @ (w * t))
+        if prev is not None:
+            ds = float(t @ (x - prev[0]))
+            if ds != 0.0 and (g - prev[1]) / ds > 0.0:
+                h = (g - prev[1]) / ds
+        step = -g / h
+        if g * g / h <= _SLIDE_GAIN:
+            break
+        dx = step * t
+        up, down = x >= upper, x <= lower
+        if ((up & (dx > 0.0)) | (down & (dx < 0.0))).any():
+            break  # a joint on its bound blocks the curve: the arc's end
+        moving = (dx != 0.0) & ~(up | down)
+        reach = np.full(7, np.inf)
+        reach[moving] = np.where(dx > 0.0, upper - x, lower - x)[moving] / dx[moving]
+        frac = min(1.0, float(reach.min()))
+        moved = None
+        for _ in range(12):
+            y, err = reduced_solve(search, np.clip(x + frac * dx, lower, upper), F, lower, upper, tol=tol)
+            if err <= tol and dist(y) < best_d:
+                moved = y
+                break
+            frac *= 0.25
+        if moved is None:
+            break
+        prev = (x, g, t)
+        best, best_d = moved, dist(moved)
+        if float(np.abs(moved - x).max()) < 1e-13:
+            break
+        x = moved
+    return best
+
+
+def family_seeds(
+    x: np.ndarray,
+    A: np.ndarray,
+    sense: np.ndarray,
+    ref: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    scatter: int,
+    rng: np.random.Generator,
+) -> list[np.ndarray]:
+    """Return seeds on the ideal family through x: Σ_{j∈A} s_j θ_j = c + 2πk, the even joints between at 0.
+
+    x (7,) a member (an ideal solution, :func:`aligned_sets` A), sense (7,) s_j = ±1 on A.
+    For every turn k whose sum the limits reach: ref's A-joints projected onto the sum (φ_j =
+    s_j θ_j = clip(s_j r_j + Δ) within φ_j's range, Δ by bisection: the nearest member in
+    the unweighted norm when no joint is clipped), then ``scatter`` members drawn uniformly
+    (the dependent φ from the sum, kept when within its range). The other joints are x's.
+    """
+    idx = np.flatnonzero(A)
+    s = sense[idx]
+    lo = np.minimum(s * lower[idx], s * upper[idx])
+    hi = np.maximum(s * lower[idx], s * upper[idx])
+    c = float(s @ x[idx])
+    base = x.copy()
+    base[_even_between(A)] = 0.0
+    out = []
+    turn = 2.0 * math.pi
+    for k in range(math.ceil((lo.sum() - c) / turn), math.floor((hi.sum() - c) / turn) + 1):
+        goal = c + turn * k
+        r = np.clip(s * ref[idx], lo, hi)
+        a, b = float((lo - r).min()), float((hi - r).max())
+        for _ in range(60):
+            mid = 0.5 * (a + b)
+            a, b = (mid, b) if np.clip(r + mid, lo, hi).sum() < goal else (a, mid)
+        y = base.copy()
+        y[idx] = s * np.clip(r + 0.5 * (a + b), lo, hi)
+        out.append(y)
+        phi = rng.uniform(lo, hi, (scatter, idx.size))
+        phi[:, -1] = goal - phi[:, :-1].sum(1)
+        for p in phi[(phi[:, -1] >= lo[-1]) & (phi[:, -1] <= hi[-1])]:
+            y = base.copy()
+            y[idx] = s * p
+            out.append(y)
+    return out
