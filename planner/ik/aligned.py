@@ -43,9 +43,9 @@ import numpy as np
 
 from planner.ik import numeric_lm
 
-__all__ = ["aligned_sets", "family_seeds", "reduced_solve", "slide", "split"]
+__all__ = ["aligned_sets", "family_seeds", "flips", "reduced_solve", "slide", "split"]
 
-_SMALL = 1e-2  # rad: an even joint this near 0 aligns its neighbours' axes (at a seed of the family)
+_WIDE = 0.2  # rad: θ2 or θ6 this near 0 is also tried as aligned (aligned_sets)
 _OUTER = 40  # most outer (family) steps of one reduced solve
 _INNER = 8  # most inner (range) Gauss–Newton steps per outer step
 _INNER_TOL = 1e-13  # max |δb| [rad] at which the inner iteration stops
@@ -57,20 +57,46 @@ _SLIDE_ITERS = 40  # most steps of one slide
 _SLIDE_GAIN = 1e-14  # slide stops where the secant step would gain less than this [rad²]
 
 
-def aligned_sets(x: np.ndarray) -> np.ndarray | None:
-    """Return the aligned odd joints A (bool, (7,)) of a 7R SRS arm's configuration x, or None.
+def aligned_sets(x: np.ndarray, small: float, *, wide: float = _WIDE) -> list[np.ndarray]:
+    """Return the sets A (bool, (7,)) of aligned odd joints to try at a 7R SRS arm's configuration x.
 
-    The elbow stretched (|θ4| ≤ 1e-2) and θ2 or θ6 (or both) within 1e-2 of 0: A = {1, 3, 5},
-    {3, 5, 7} or all four odd joints (0-based 0, 2, 4, 6). None otherwise.
+    The elbow stretched (|θ4| ≤ ``small`` [rad]) and θ2 or θ6 (or both) within ``small`` of
+    0: A = {1, 3, 5}, {3, 5, 7} or all four odd joints (0-based 0, 2, 4, 6). A θ2 or θ6
+    within ``wide`` (0.2 rad) but not ``small`` adds the set with its axes aligned too: its
+    outer axis is then nearly parallel to the line, and the range variables of the smaller
+    set are ill-conditioned (σ_min(J_b) ~ |θ|). Empty otherwise.
     """
-    small = np.abs(x) <= _SMALL
-    if not small[3] or not (small[1] or small[5]):
-        return None
-    A = np.zeros(7, dtype=bool)
-    A[[2, 4]] = True
-    A[0] = bool(small[1])
-    A[6] = bool(small[5])
-    return A
+    a = np.abs(x)
+    if a[3] > small:
+        return []
+    out = []
+    for shoulder in {a[1] <= small, a[1] <= wide}:
+        for wrist in {a[5] <= small, a[5] <= wide}:
+            if shoulder or wrist:
+                A = np.zeros(7, dtype=bool)
+                A[[2, 4]] = True
+                A[0], A[6] = shoulder, wrist
+                out.append(A)
+    return out
+
+
+def flips(x: np.ndarray) -> list[np.ndarray]:
+    """Return x and its shoulder and wrist flips, each joint wrapped into [−π, π) (7,) each.
+
+    The shoulder flip (θ1 + π, −θ2, θ3 + π) and the wrist flip (θ5 + π, −θ6, θ7 + π) leave the
+    pose of an SRS arm whose axes 1, 3 (5, 7) are parallel at θ2 = 0 (θ6 = 0) unchanged:
+    R_u(π) R_v(−θ) R_u(π) = R_v(θ) for u ⟂ v. They are the other branches of x's family
+    when the limits cut those off at the ideal arm's parameter values (only seeds: every
+    answer is checked).
+    """
+    out = [x]
+    for idx in ((0, 1, 2), (4, 5, 6)):
+        y = x.copy()
+        y[idx[0]] += math.pi
+        y[idx[1]] = -y[idx[1]]
+        y[idx[2]] += math.pi
+        out.append((y + math.pi) % (2.0 * math.pi) - math.pi)
+    return out
 
 
 def _even_between(A: np.ndarray) -> np.ndarray:
@@ -125,15 +151,24 @@ def _inner(search, q: np.ndarray, b: np.ndarray, lower, upper) -> tuple[np.ndarr
 
 
 def reduced_solve(
-    search, q: np.ndarray, F: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, tol: float
+    search,
+    q: np.ndarray,
+    F: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    tol: float,
+    held: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """Solve e(q) = 0 from q by the reduced iteration (module docstring): (q, ‖e‖ [m, rad]).
 
     ``search`` gives e and J (:class:`planner.ik.numeric_lm.Search`); F (7,) bool the family
-    coordinates; q stays within [lower, upper]. It stops at ‖e‖ ≤ ``tol``, where no halved
+    coordinates; ``held`` (7,) bool joints kept at q's value (on a bound: the solutions there are
+    isolated points of the curve's ends, and F solves the cokernel's equations with them);
+    q stays within [lower, upper]. It stops at ‖e‖ ≤ ``tol``, where no halved
     outer step lowers ‖e‖, after 3 outer steps without halving it, or after 40.
     """
-    b = ~F
+    b = ~F if held is None else ~F & ~held
     q = np.clip(np.array(q, dtype=float), lower, upper)
     q, e, J = _inner(search, q, b, lower, upper)
     err = float(np.linalg.norm(e))

@@ -62,7 +62,7 @@ import pinocchio as pin
 
 from planner._checks import as_matrix, as_pose, as_vector, check_count
 from planner.errors import InvalidInput, NotConverged, SolverError, Unreachable
-from planner.ik.aligned import aligned_sets, family_seeds, reduced_solve, slide, split
+from planner.ik.aligned import aligned_sets, family_seeds, flips, reduced_solve, slide, split
 from planner.ik.polish import Polisher
 from planner.ik.srs.structure import joint_lines
 from planner.robots.arm import Arm
@@ -92,6 +92,7 @@ _REACH_GAIN = 4.0  # intervals: a pose this times the deviation [m] beyond the i
 _SCATTER = 128  # seeds per sum of the aligned corner's family (_scattered)
 _SETTLE_NEAR = 1e-3  # rad: an answer with a joint this near a bound (not on it) is settled (_settled)
 _REDUCED_SCATTER = 4  # members drawn per turn of an aligned family, besides q_ref's projection (_reduced)
+_ALIGNED_BAND = 1e-2  # rad: even joints this near 0 (or within the stretched elbow's band) align axes
 _REDUCED_SLIDES = 3  # ... of whose solutions the nearest this many (distinct) are slid along their curves
 
 
@@ -409,6 +410,8 @@ class NearIK:
         self._polisher = Polisher(arm)
         self._axis = _aligned_axis(arm) if near.kind == "srs" else None
         self._reach_slack = _REACH_GAIN * near.deviation + 1e-12
+        self._small = _ALIGNED_BAND if near.kind != "srs" else max(_ALIGNED_BAND, self._band())
+        self._end_axes = tuple(joint_lines(near.ideal)[0][[0, 6]])  # axes 1 and 7 at q = 0 (unit)
         reach = float(sum(np.linalg.norm(j.placement[:3, 3]) for j in arm.joints))
         self._gain = (
             _DEFECT_GAIN * (reach + float(np.linalg.norm(arm.tip_placement[:3, 3])) + 1.0),
@@ -821,9 +824,8 @@ class NearIK:
         seen: set = set()
         solved: list = []  # (distance, solution, family coordinates) of the converged seeds
         starts: list[np.ndarray] = []
-        for x in members:
-            A = aligned_sets(x)
-            if A is None:
+        for x, A in ((y, A) for m in members for y in flips(m) for A in aligned_sets(y, self._small)):
+            if np.any(x[~A] < self.lower[~A]) or np.any(x[~A] > self.upper[~A]):
                 continue
             omega = search.error_jacobian(x)[1][3:]
             sense = np.sign(omega[:, int(np.flatnonzero(A)[0])] @ omega)
@@ -834,8 +836,11 @@ class NearIK:
             seen.add(key)
             lo, hi = self.lower, self.upper
             for y in family_seeds(x, A, sense, ref, lo, hi, scatter=_REDUCED_SCATTER, rng=rng):
-                F = split(A, y, self.lower, self.upper)
-                p, err = reduced_solve(search, y, F, self.lower, self.upper, tol=0.1 * POSE_TOL)
+                F = split(A, y, lo, hi)
+                p, err = reduced_solve(search, y, F, lo, hi, tol=0.1 * POSE_TOL)
+                on_bound = ~A & ((p <= lo) | (p >= hi))
+                if err > _POLISHED_TOL and on_bound.any():  # the curve leaves the box: its end there
+                    p, err = reduced_solve(search, p, F, lo, hi, tol=0.1 * POSE_TOL, held=on_bound)
                 if err <= _POLISHED_TOL:
                     solved.append((_dist(p, ref, w), p, F))
         solved.sort(key=lambda c: c[0])
@@ -938,10 +943,36 @@ class NearIK:
     def _doubtful(self, T: np.ndarray, q: np.ndarray) -> bool:
         """Return whether the polished ideal answer q may not be the real arm's nearest.
 
-        Near a singular configuration (:meth:`_singularity` < 1e-2), or within the stretched
-        elbow's band (:meth:`_elbow_poses`).
+        Near a singular configuration (:meth:`_singularity` < 1e-2), within the stretched
+        elbow's band (:meth:`_elbow_poses`), or near aligned axes (:func:`aligned_sets`: the
+        elbow and θ2 or θ6 within the band, where :meth:`_reduced` competes).
         """
-        return self._singularity(T, q) < _SINGULAR or bool(self._elbow_poses(T))
+        if self._singularity(T, q) < _SINGULAR or bool(self._elbow_poses(T)):
+            return True
+        return self.structure == "srs" and (bool(aligned_sets(q, self._small)) or self._aligned_pose(T))
+
+    def _aligned_pose(self, T: np.ndarray) -> bool:
+        """Return whether T's solutions on the ideal SRS arm are near aligned axes (:func:`aligned_sets`).
+
+        With W the wrist centre and S the shoulder point of the ideal arm, v = W − S: the elbow
+        within b = ``self._small`` of stretched ((K0 − ½|v|²)/ρ4 ≤ −cos b) and v within b of
+        axis 1 (θ2 near 0) or of axis 7 at the pose (θ6 near 0).
+        """
+        form = self.ideal.form
+        G = T @ form.Minv
+        v = G[:3, :3] @ form.W0 + G[:3, 3] - form.S
+        d = float(np.linalg.norm(v))
+        if not (d > 0.0 and (form._K0 - 0.5 * d * d) / form._rho4 <= -math.cos(self._small)):
+            return False
+        limit = d * math.sin(self._small)
+        axis1, axis7 = self._end_axes
+        return (
+            min(
+                float(np.linalg.norm(np.cross(v, axis1))),
+                float(np.linalg.norm(np.cross(v, G[:3, :3] @ axis7))),
+            )
+            <= limit
+        )
 
     def _singularity(self, T: np.ndarray, q: np.ndarray) -> float:
         """Return how near q is to a singular configuration: 0 at one.
@@ -971,9 +1002,7 @@ class NearIK:
         W = G[:3, :3] @ form.W0 + G[:3, 3]
         v = W - form.S
         d = float(np.linalg.norm(v))
-        p = self.ideal.params
-        c = p.upper_arm * p.forearm / (2.0 * (p.upper_arm + p.forearm))
-        band = min(2.0 * math.sqrt(4.0 * self.deviation / c), 0.5)
+        band = self._band()
         reach = (form._K0 - 0.5 * d * d) / form._rho4  # −1 at the stretched elbow
         if not (d > 0.0 and reach <= -math.cos(band)):
             return []
@@ -984,6 +1013,12 @@ class NearIK:
             pose[:3, 3] += (target - d) * v / d
             out.append(pose)
         return out
+
+    def _band(self) -> float:
+        """Return the stretched elbow's band b = min(2 √(4δ/c), 0.5) [rad] (:meth:`_elbow_poses`; SRS)."""
+        p = self.ideal.params
+        c = p.upper_arm * p.forearm / (2.0 * (p.upper_arm + p.forearm))
+        return min(2.0 * math.sqrt(4.0 * self.deviation / c), 0.5)
 
     def _within_reach(self, T: np.ndarray, *, most: float = math.inf) -> np.ndarray | None:
         """Return T moved just within the ideal SRS arm's reach (None: within it, or not SRS).

@@ -1,0 +1,158 @@
+"""NearIK at aligned axes: the elbow stretched with θ2 and/or θ6 at 0, on rounded / offset iiwa 14 URDFs.
+
+The arms are :func:`test_ik_srs_rounded.iiwa_urdf` with 5 … 11 decimals and joint origins moved
+by up to 1e-4 m (:mod:`test_ik_near_rounded`'s ``rounded`` fixture). The poses are T = fk(q)
+with θ4 and θ2 (shoulder triple aligned), θ6 (wrist triple) or both (the aligned corner) drawn
+within 0 … 1e-6 of 0, the other joints anywhere in their limits or on them. The truths: the
+arm's own Pinocchio FK, and q itself (a solution within the limits):
+
+- ``nearest(T, q_ref)`` answers, reproduces T to 1e-12 (SrsIK, where the rounding is within
+  the exact recognizer's: its documented 1e-9) within the limits, and is no farther from q_ref
+  than q (to 1e-8);
+- the reduced problem (:mod:`planner.ik.aligned`) from seeds on the ideal family reaches T,
+  and its slide ends where the distance's derivative along the real solution curve (the null
+  vector of the full 6 × 7 Jacobian, by SVD here) vanishes or a joint is on its bound;
+- the flips leave the nominal iiwa's pose unchanged.
+
+The default run draws a few examples per family; ``-m slow`` many more.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import derandomized
+from hypothesis import given
+from hypothesis import strategies as st
+from test_ik_near_rounded import OFFSETS, pose_error, rounded  # noqa: F401 (the fixture)
+
+import planner as pl
+from planner.ik import aligned
+from planner.ik.near import NearIK
+
+FAST = derandomized(6)
+SLOW = derandomized(200)
+SMALL = (0.0, 1e-12, 1e-10, 1e-8, 1e-6)  # |θ| of the aligning joints [rad]
+
+
+@st.composite
+def aligned_poses(draw):
+    """Draw (digits, scale, seed, q fractions, aligning joints' values, edges, q_ref fractions, noise)."""
+    digits = draw(st.integers(5, 11))
+    scale = draw(st.sampled_from(OFFSETS))
+    seed = draw(st.integers(0, 3))
+    u = np.array(draw(st.lists(st.floats(0.02, 0.98), min_size=7, max_size=7)))
+    kind = draw(st.sampled_from(["corner", "shoulder", "wrist"]))
+    joints = {"corner": [1, 3, 5], "shoulder": [1, 3], "wrist": [3, 5]}[kind]
+    small = {j: draw(st.sampled_from([-1.0, 1.0])) * draw(st.sampled_from(SMALL)) for j in joints}
+    edge = np.zeros(7, dtype=int)
+    for j in draw(st.lists(st.sampled_from([0, 2, 4, 6]), max_size=2, unique=True)):
+        edge[j] = draw(st.sampled_from([-1, 1]))
+    u_ref = np.array(draw(st.lists(st.floats(0.02, 0.98), min_size=7, max_size=7)))
+    noise = draw(st.sampled_from([None, 0.01, 0.3]))
+    return digits, scale, seed, u, small, edge, u_ref, noise
+
+
+def configurations(arm, u, small, edge, u_ref, noise):
+    """Return (q, q_ref): q at fractions u (edges on limits, small joints set); q_ref by u_ref or noise."""
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    q = lo + u * (hi - lo)
+    q = np.where(edge < 0, lo, np.where(edge > 0, hi, q))
+    for j, v in small.items():
+        q[j] = v
+    if noise is None:
+        return q, lo + u_ref * (hi - lo)
+    return q, np.clip(q + noise * (2.0 * u_ref - 1.0), lo, hi)
+
+
+def aligned_check(rounded, case):  # noqa: F811 (the fixture)
+    digits, scale, seed, u, small, edge, u_ref, noise = case
+    arm, ik = rounded(digits, scale, seed)
+    q, q_ref = configurations(arm, u, small, edge, u_ref, noise)
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper), s.tolist()
+    assert pose_error(arm, s, T) <= (1e-12 if isinstance(ik, NearIK) else 1e-9), (q.tolist(), q_ref.tolist())
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-8, (q.tolist(), q_ref.tolist())
+
+
+@FAST
+@given(case=aligned_poses())
+def test_nearest_at_aligned_axes(rounded, case):  # noqa: F811
+    aligned_check(rounded, case)
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=aligned_poses())
+def test_nearest_at_aligned_axes_many(rounded, case):  # noqa: F811
+    aligned_check(rounded, case)
+
+
+def _family(ik, q):
+    """Return (A, sense) of q's aligned family on the arm (the senses from its axes at q)."""
+    A = aligned.aligned_sets(q, 1e-2)[0]
+    omega = ik._polisher._search(ik.arm.fk(q)).error_jacobian(q)[1][3:]
+    return A, np.sign(omega[:, int(np.flatnonzero(A)[0])] @ omega)
+
+
+@pytest.mark.parametrize("kind", ["corner", "shoulder"])
+def test_reduced_solve_and_slide(rounded, kind):  # noqa: F811
+    """From family seeds the reduced solve reaches T (Pinocchio FK, 1e-12); the slide ends at a KKT point.
+
+    1e-4 m offsets, 6 decimals: full Newton's basin is ~1e-4 rad there, the seeds O(1) rad off.
+    At the slide's end the derivative of ½‖q − q_ref‖² along the curve, tᵀ(q − q_ref) with t
+    the null vector of the 6 × 7 Jacobian (SVD), is ~0 relative to ‖q − q_ref‖, unless a joint
+    is on its bound.
+    """
+    arm, ik = rounded(6, 1e-4, 1)
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    q = lo + np.array([0.3, 0.5, 0.6, 0.5, 0.45, 0.8, 0.35]) * (hi - lo)
+    q[[1, 3, 5]] = [1e-9, -1e-8, 0.0]
+    if kind == "shoulder":
+        q[5] = lo[5] + 0.8 * (hi[5] - lo[5])
+    q_ref = lo + np.array([0.4, 0.45, 0.5, 0.55, 0.5, 0.75, 0.4]) * (hi - lo)
+    T = arm.fk(q)
+    search = ik._polisher._search(T)
+    A, sense = _family(ik, q)
+    seeds = aligned.family_seeds(q, A, sense, q_ref, lo, hi, scatter=4, rng=np.random.default_rng(3))
+    solved = 0
+    for y in seeds:
+        F = aligned.split(A, y, lo, hi)
+        p, err = aligned.reduced_solve(search, y, F, lo, hi, tol=1e-14)
+        if err > 1e-13:
+            continue
+        solved += 1
+        assert pose_error(arm, p, T) <= 1e-12
+        s = aligned.slide(search, p, q_ref, np.ones(7), F, lo, hi, tol=1e-14)
+        assert pose_error(arm, s, T) <= 1e-12 and np.all(s >= lo) and np.all(s <= hi)
+        assert np.linalg.norm(s - q_ref) <= np.linalg.norm(p - q_ref) + 1e-15
+        on_bound = np.any((s <= lo) | (s >= hi))
+        t = np.linalg.svd(pl.ik.numeric_lm.chain_of(arm).error_jacobian(s, T[:3, 3], T[:3, :3])[1])[2][-1]
+        assert on_bound or abs(t @ (s - q_ref)) <= 1e-6 * np.linalg.norm(s - q_ref), t @ (s - q_ref)
+    assert solved >= len(seeds) // 2, (solved, len(seeds))
+
+
+def test_flips_keep_the_pose():
+    """The shoulder and wrist flips of q give the nominal iiwa 14's pose of q (to 1e-12)."""
+    arm = pl.robots.iiwa14()
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        q = rng.uniform(arm.lower, arm.upper)
+        T = arm.fk(q)
+        for y in aligned.flips(q):
+            assert np.all(np.abs(y) <= math.pi)
+            assert pose_error(arm, y, T) <= 1e-12
+
+
+def test_aligned_sets():
+    """The sets follow the small joints: the wide margin adds the set with the nearly aligned axis."""
+    x = np.array([0.3, 1e-9, 0.2, -1e-7, 0.1, 0.5, 0.0])
+    (A,) = aligned.aligned_sets(x, 1e-2)
+    assert A.tolist() == [True, False, True, False, True, False, False]
+    x[5] = 0.1  # θ6 within the wide 0.2: the corner too
+    assert sorted(a.tolist() for a in aligned.aligned_sets(x, 1e-2)) == sorted(
+        [[True, False, True, False, True, False, False], [True, False, True, False, True, False, True]]
+    )
+    x[3] = 0.5  # elbow bent: none
+    assert aligned.aligned_sets(x, 1e-2) == []
