@@ -93,6 +93,7 @@ _SCATTER = 128  # seeds per sum of the aligned corner's family (_scattered)
 _SETTLE_NEAR = 1e-3  # rad: an answer with a joint this near a bound (not on it) is settled (_settled)
 _REDUCED_SCATTER = 4  # members drawn per turn of an aligned family, besides q_ref's projection (_reduced)
 _ALIGNED_BAND = 1e-2  # rad: even joints this near 0 (or within the stretched elbow's band) align axes
+_REDUCED_MORE = 16  # ... and where none of those is solved, this many
 _REDUCED_SLIDES = 3  # ... of whose solutions the nearest this many (distinct) are slid along their curves
 
 
@@ -822,8 +823,7 @@ class NearIK:
         wv = np.ones(7) if w is None else np.maximum(w, 1e-9 * max(float(w.max()), 1e-300))
         rng = np.random.default_rng(_REDUCED_SCATTER)
         seen: set = set()
-        solved: list = []  # (distance, solution, family coordinates) of the converged seeds
-        starts: list[np.ndarray] = []
+        families = []  # (member, A, senses) of each distinct aligned family
         for x, A in ((y, A) for m in members for y in flips(m) for A in aligned_sets(y, self._small)):
             if np.any(x[~A] < self.lower[~A]) or np.any(x[~A] > self.upper[~A]):
                 continue
@@ -831,31 +831,51 @@ class NearIK:
             sense = np.sign(omega[:, int(np.flatnonzero(A)[0])] @ omega)
             rest = ~A & ~np.isin(np.arange(7), [1, 3, 5])
             key = (A.tobytes(), round(float(sense[A] @ x[A]) % (2.0 * math.pi), 2), *np.round(x[rest], 1))
-            if key in seen:
-                continue
-            seen.add(key)
-            lo, hi = self.lower, self.upper
-            for y in family_seeds(x, A, sense, ref, lo, hi, scatter=_REDUCED_SCATTER, rng=rng):
-                F = split(A, y, lo, hi)
-                p, err = reduced_solve(search, y, F, lo, hi, tol=0.1 * POSE_TOL)
-                on_bound = ~A & ((p <= lo) | (p >= hi))
-                if err > _POLISHED_TOL and on_bound.any():  # the curve leaves the box: its end there
-                    p, err = reduced_solve(search, p, F, lo, hi, tol=0.1 * POSE_TOL, held=on_bound)
-                if err <= _POLISHED_TOL:
-                    solved.append((_dist(p, ref, w), p, F))
+            if key not in seen:
+                seen.add(key)
+                families.append((x, A, sense))
+        solved = self._family_solutions(search, families, ref, w, _REDUCED_SCATTER, rng)
+        if not solved:  # the real curves are short arcs here: more seeds
+            solved = self._family_solutions(search, families, ref, w, _REDUCED_MORE, rng)
         solved.sort(key=lambda c: c[0])
         out: list[np.ndarray] = []
+        starts: list[np.ndarray] = []
         for _d, p, F in solved:  # the nearest few distinct ones slid along their curves
             if any(np.abs(p - o).max() <= 1e-6 for o in starts):
                 continue
             starts.append(p)
-            p = slide(search, p, ref, wv, F, self.lower, self.upper, tol=0.1 * POSE_TOL)
+            if F is not None:
+                p = slide(search, p, ref, wv, F, self.lower, self.upper, tol=0.1 * POSE_TOL)
             p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
             if self._passes(T, p[None])[0]:
                 out.append(p)
             if len(starts) >= _REDUCED_SLIDES:
                 break
         return out
+
+    def _family_solutions(self, search, families, ref: np.ndarray, w, scatter: int, rng) -> list:
+        """Return (distance, q, F or None) of the reduced solves from each family's seeds (:meth:`_reduced`).
+
+        F the family coordinates of q's curve; None where q is an end of it (the seed's solve
+        stalled with joints on their bounds, solved again with those held: an isolated point).
+        """
+        lo, hi = self.lower, self.upper
+        solved = []
+        for x, A, sense in families:
+            for y in family_seeds(x, A, sense, ref, lo, hi, scatter=scatter, rng=rng):
+                F = split(A, y, lo, hi)
+                p, err = reduced_solve(search, y, F, lo, hi, tol=0.1 * POSE_TOL)
+                held = (p <= lo) | (p >= hi)
+                curve: np.ndarray | None = F
+                if err > _POLISHED_TOL and held.any() and (A & ~held).sum() >= 2:
+                    # the curve leaves the box: its end there, the joints on their bounds held (a
+                    # family joint among them: another one dependent)
+                    F = split(A & ~held, p, lo, hi)
+                    p, err = reduced_solve(search, p, F, lo, hi, tol=0.1 * POSE_TOL, held=held)
+                    curve = None
+                if err <= _POLISHED_TOL:
+                    solved.append((_dist(p, ref, w), p, curve))
+        return solved
 
     def _widened(self):
         """Return the ideal arm's closed form with its ranges widened, or None (built at first use).
