@@ -44,11 +44,18 @@ interval ends. A pose at the stretched elbow can lie just beyond the ideal arm's
 within the real one's (pybullet's iiwa with π/2 written to 6 decimals: 6.5e-9 m beyond):
 within 4 δ of it, the intervals are those of the pose moved just within the ideal reach.
 
-At the aligned corner of an SRS arm (elbow stretched, θ2 = θ6 = 0) the real arm's solutions
-lie on short arcs at the border of its reach, each a basin of ~1e-4 rad on an arm 1e-4 m off
-its structure; elsewhere Newton stops ~1e-11 m short of the pose, at a local maximum of the
-reach. ``nearest`` spreads seeds over the corner's family when its other seeds all fail, and
-raises NotConverged (saying so, not a proof of unreachability) when these fail too.
+Near aligned axes of an SRS arm (elbow stretched with θ2 = 0, θ6 = 0 or both: the aligned
+corner) the ideal arm's solutions are a 2- or 3-dimensional affine family, the real arm's a
+curve near it, and full Newton's basin there is only ~1e-4 rad on an arm 1e-4 m off its
+structure. ``nearest`` then also solves the reduced problem of :mod:`planner.ik.aligned`
+(the well-conditioned joints eliminated, Gauss–Newton on the family coordinates, which
+converges from O(1) rad away) from seeds on each family (q_ref projected onto it, a few
+drawn members), slides the nearest few along their curves to the nearest point to q_ref,
+and lets them compete with the other seeds. Where a curve ends on a joint limit the end is
+solved with the joints on their bounds held. Some poses there lie at a maximum of the real
+arm's reach over the family (the curve shrinks to a point or a short arc): the reduced
+iteration then stops ~1e-11 short at other maxima, and a farther solution (or, with none
+found, NotConverged saying so, not a proof of unreachability) is returned.
 """
 
 from __future__ import annotations
@@ -590,10 +597,12 @@ class NearIK:
         local solve from q_ref, and at the aligned corner q_ref projected onto it
         (:meth:`_aligned_seeds`); the nearest that passes is returned. With none, the numeric
         IK decides (:class:`Unreachable` only with its proof, else NotConverged). At the aligned
-        corner the seeds are also spread over the corner's family (:meth:`_scattered`) before the
-        numeric IK, whose failure there raises NotConverged saying so. The answer is the
-        real arm's locally nearest solution from the best seed, not proved its global nearest
-        (benchmarks/ik_near.md counts how often the numeric IK's local answer was nearer).
+        corner and with one triple aligned the reduced problem's solutions compete
+        (:meth:`_reduced`); at the corner, with none found, the seeds are also spread over its
+        family (:meth:`_scattered`) before the numeric IK, whose failure there raises
+        NotConverged saying so. The answer is the real arm's locally nearest solution from the
+        best seed, not proved its global nearest (benchmarks/ik_near.md counts how often the
+        numeric IK's local answer was nearer).
         """
         T = _pose(T)
         plain = _plain(q_ref, 7)
