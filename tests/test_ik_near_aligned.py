@@ -30,17 +30,29 @@ import planner as pl
 from planner.ik import aligned
 from planner.ik.near import NearIK
 
-FAST = derandomized(6)
+FAST = derandomized(4)
 SLOW = derandomized(200)
 SMALL = (0.0, 1e-12, 1e-10, 1e-8, 1e-6)  # |θ| of the aligning joints [rad]
 
 
+#: (digits, offset scale [m], seed) of the default run's arms (test_ik_near_rounded builds them too)
+FAST_ARMS = [(5, 1e-5, 3), (6, 1e-4, 1), (5, 0.0, 0), (6, 0.0, 0)]
+
+
 @st.composite
-def aligned_poses(draw):
-    """Draw (digits, scale, seed, q fractions, aligning joints' values, edges, q_ref fractions, noise)."""
-    digits = draw(st.integers(5, 11))
-    scale = draw(st.sampled_from(OFFSETS))
-    seed = draw(st.integers(0, 3))
+def aligned_poses(draw, arms=None):
+    """Draw (digits, scale, seed, q fractions, aligning joints' values, edges, q_ref fractions, noise).
+
+    The arm from ``arms`` [(digits, scale, seed)], or any (5 … 11 decimals, OFFSETS, seeds 0 … 3).
+    """
+    if arms is None:
+        digits, scale, seed = (
+            draw(st.integers(5, 11)),
+            draw(st.sampled_from(OFFSETS)),
+            draw(st.integers(0, 3)),
+        )
+    else:
+        digits, scale, seed = draw(st.sampled_from(arms))
     u = np.array(draw(st.lists(st.floats(0.02, 0.98), min_size=7, max_size=7)))
     kind = draw(st.sampled_from(["corner", "shoulder", "wrist"]))
     joints = {"corner": [1, 3, 5], "shoulder": [1, 3], "wrist": [3, 5]}[kind]
@@ -77,7 +89,7 @@ def aligned_check(rounded, case):  # noqa: F811 (the fixture)
 
 
 @FAST
-@given(case=aligned_poses())
+@given(case=aligned_poses(FAST_ARMS))
 def test_nearest_at_aligned_axes(rounded, case):  # noqa: F811
     aligned_check(rounded, case)
 

@@ -101,6 +101,7 @@ _SETTLE_NEAR = 1e-3  # rad: an answer with a joint this near a bound (not on it)
 _REDUCED_SCATTER = 4  # members drawn per turn of an aligned family, besides q_ref's projection (_reduced)
 _ALIGNED_BAND = 1e-2  # rad: even joints this near 0 (or within the stretched elbow's band) align axes
 _REDUCED_MORE = 16  # ... and where none of those is solved, this many
+_REDUCED_PIN = 1e-2  # rad: a seed's joint this near a bound is also tried on it, held (_family_solutions)
 _REDUCED_SLIDES = 3  # ... of whose solutions the nearest this many (distinct) are slid along their curves
 
 
@@ -834,8 +835,10 @@ class NearIK:
         seen: set = set()
         families = []  # (member, A, senses) of each distinct aligned family
         for x, A in ((y, A) for m in members for y in flips(m) for A in aligned_sets(y, self._small)):
-            if np.any(x[~A] < self.lower[~A]) or np.any(x[~A] > self.upper[~A]):
+            out_of = np.maximum(self.lower - x, x - self.upper)[~A]
+            if np.any(out_of > _WIDEN_CAP):  # its fixed joints beyond the limits: not a family here
                 continue
+            x = np.where(A, x, np.clip(x, self.lower, self.upper))  # (the widened ideal arm's, clipped)
             omega = search.error_jacobian(x)[1][3:]
             sense = np.sign(omega[:, int(np.flatnonzero(A)[0])] @ omega)
             rest = ~A & ~np.isin(np.arange(7), [1, 3, 5])
@@ -874,14 +877,18 @@ class NearIK:
             for y in family_seeds(x, A, sense, ref, lo, hi, scatter=scatter, rng=rng):
                 F = split(A, y, lo, hi)
                 p, err = reduced_solve(search, y, F, lo, hi, tol=0.1 * POSE_TOL)
-                held = (p <= lo) | (p >= hi)
                 curve: np.ndarray | None = F
-                if err > _POLISHED_TOL and held.any() and (A & ~held).sum() >= 2:
-                    # the curve leaves the box: its end there, the joints on their bounds held (a
-                    # family joint among them: another one dependent)
-                    F = split(A & ~held, p, lo, hi)
-                    p, err = reduced_solve(search, p, F, lo, hi, tol=0.1 * POSE_TOL, held=held)
-                    curve = None
+                if err > _POLISHED_TOL:
+                    # the curve leaves the box: its end there, the joints on (or, in the seed, next
+                    # to) their bounds put on them and held (a family joint among them: another
+                    # one dependent)
+                    gap = np.minimum(y - lo, hi - y)
+                    held = (p <= lo) | (p >= hi) | (gap <= _REDUCED_PIN)
+                    start = np.where(held & (y - lo <= hi - y), lo, np.where(held, hi, p))
+                    if held.any() and (A & ~held).sum() >= 2:
+                        F = split(A & ~held, start, lo, hi)
+                        p, err = reduced_solve(search, start, F, lo, hi, tol=0.1 * POSE_TOL, held=held)
+                        curve = None
                 if err <= _POLISHED_TOL:
                     solved.append((_dist(p, ref, w), p, curve))
         return solved
