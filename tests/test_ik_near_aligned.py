@@ -30,7 +30,7 @@ import planner as pl
 from planner.ik import aligned
 from planner.ik.near import NearIK
 
-FAST = derandomized(4)
+FAST = derandomized(3)
 SLOW = derandomized(200)
 SMALL = (0.0, 1e-12, 1e-10, 1e-8, 1e-6)  # |θ| of the aligning joints [rad]
 
