@@ -348,7 +348,8 @@ def test_near_fixed_cases(near_case, name):
     assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-9
 
 
-# found by seeded runs of the aligned_corner family (not among its derandomized 300 examples)
+# found by seeded runs of the aligned_corner family (not among its derandomized 300 examples);
+# solved by the reduced problem at aligned axes (planner/ik/aligned.py)
 ALIGNED_OPEN = {
     # θ3 on its lower limit, θ6 = 1e-6, q_ref 0.30 away: answered 0.52 rad farther. The corner
     # family's seed (θ5, θ7 turned by ±0.134 about the common axis) stalls 1.4e-10 from the
@@ -371,7 +372,7 @@ ALIGNED_OPEN = {
 
 @pytest.mark.parametrize("name", sorted(ALIGNED_OPEN))
 def test_near_aligned_open_cases(near_case, name):
-    """nearest(fk(q), q_ref) at the aligned corner is no farther from q_ref than q (1e-8): open."""
+    """nearest(fk(q), q_ref) at the aligned corner is no farther from q_ref than q (1e-8): was open."""
     arm, ik = near_case
     q, q_ref = (np.array(x) for x in ALIGNED_OPEN[name])
     T = arm.fk(q)

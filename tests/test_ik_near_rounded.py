@@ -162,6 +162,7 @@ def test_intervals_beyond_the_ideal_reach(rounded):
 # θ2 = θ4 = 0 (axes 1 and 3 on one line, elbow stretched), θ6 ≠ 0: the shoulder triple aligned,
 # found by test_stretched_elbow_many before it kept θ2, θ6 off 0. NotConverged (the numeric IK's
 # searches stop at 2.6e-11 … 6.7e-11); another case answered 2.005 from q_ref with q at 1.852.
+# Solved by the reduced problem at aligned axes (planner/ik/aligned.py; test_ik_near_aligned.py)
 SHOULDER_ALIGNED = [
     (5, 1e-5, 3, np.array([0.5, 0.5, 0.5, 0.5, 0.5, 0.75, 0.25]), 0.0, np.full(7, 0.5), None),
     (5, 1e-5, 3, np.array([0.5, 0.5, 0.5, 0.5, 0.5, 0.8125, 0.0625]), 0.0, np.full(7, 0.5), None),
@@ -170,7 +171,7 @@ SHOULDER_ALIGNED = [
 
 @pytest.mark.parametrize("index", range(len(SHOULDER_ALIGNED)))
 def test_shoulder_aligned(rounded, index):
-    """The stretched elbow with θ2 = 0 (not θ6): not yet solved (NotConverged)."""
+    """The stretched elbow with θ2 = 0 (not θ6): solved, no farther from q_ref than q (was NotConverged)."""
     stretched_check(rounded, SHOULDER_ALIGNED[index])
 
 
