@@ -155,7 +155,9 @@ class OptimumInfo(Result):
     an optimality gap's optimum (``seeded``: whether the solve from the rollout worked),
     via points (``via``: each one's achieved time and errors; ``via_solves``: the solves of
     the free-time search, 1 when every time is given), the QP's ``kkt_joints`` (the joints
-    whose QP no inequality constrained: solved as its equality-constrained KKT system).
+    whose QP no inequality constrained: solved as its equality-constrained KKT system), and
+    Newton's ``kkt_residual`` (the hand cost through via points, solver "newton": the
+    stationarity ‖∇f + Aᵀλ‖∞ / max(1, ‖∇f‖∞) of its answer, :mod:`planner.trajopt.hand_newton`).
     """
 
     cost_kind: str
@@ -186,6 +188,7 @@ class OptimumInfo(Result):
     via: list | None = _optional()
     via_solves: int | None = _optional()
     kkt_joints: int | None = _optional()
+    kkt_residual: float | None = _optional()
 
 
 @dataclass(frozen=True, kw_only=True)

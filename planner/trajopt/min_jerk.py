@@ -47,6 +47,7 @@ from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, Planne
 from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
+from planner.trajopt.hand_newton import newton
 from planner.trajopt.nlp import HandNLP, hand_nlp, interval_excess, velocity_excess, via_layout
 from planner.trajopt.qp import qp_solvers, solve_joint_qp
 from planner.trajopt.reduced import ReducedCost, reduced_nlp, time_hessian
@@ -529,20 +530,36 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
         q_last = q_end if end is None else end
         configurations = _ik_configurations(pb)
         hand = any(v.hand_kind for v in pb.via)
+        # the hand cost by Newton's method (times and all) starts from the joint-cost optimum
+        # at fixed times: that one's time search would be spent
+        by_newton = pb.cost == "hand" and _newton_applies(pb, kind, free)
         # the QP through the IK configurations: IPOPT's guess, and where a time search starts
         # (its solves are cheap; the reduced search from the spread times took longer)
         guess = _joint_guess(pb, q_last, configurations) if free.any() or not hand else None
         s0 = s0 if guess is None else guess[1]
+        prior: dict = {}  # the record of the joint-cost solve Newton starts from
         if configurations is not None and hand:
             start = np.column_stack([*configurations, q_last])
-            with contextlib.suppress(_NotReduced, PlannerError):  # then the whole NLP
-                reduced = _solve_reduced(replace(pb, cost="joint"), kind, end, start, s0, free, info)
-                model = reduced[2].pop("time_hessian", None)
-                if pb.cost == "joint":
-                    return reduced
-                guess = reduced[0], reduced[4]  # the hand cost starts from the joint-cost optimum
+            for free_joint in (free & ~by_newton, free) if by_newton and free.any() else (free,):
+                with contextlib.suppress(_NotReduced, PlannerError):  # then the whole NLP
+                    joint = replace(pb, cost="joint")
+                    reduced = _solve_reduced(joint, kind, end, start, s0, free_joint, info)
+                    model = reduced[2].pop("time_hessian", None)
+                    if pb.cost == "joint":
+                        return reduced
+                    guess = reduced[0], reduced[4]  # the hand cost starts from the joint-cost optimum
+                    prior = reduced[2]
+                if by_newton and guess is not None:
+                    found = _solve_newton(pb, kind, end, guess, free, bounds_, vel, info, prior=prior)
+                    if found is not None:
+                        return found
+                    by_newton = False  # the whole NLP, from the joint-cost optimum at free times
             if guess is None:
                 guess = _joint_guess(pb, q_last, configurations)
+        elif by_newton and guess is not None:
+            found = _solve_newton(pb, kind, end, guess, free, bounds_, vel, info)
+            if found is not None:
+                return found
         if guess is not None:
             previous["guess"], s0 = guess
 
@@ -587,6 +604,86 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
         record["iterations"] = sum(r["iterations"] for r in spent)
     info["via_solves"] = solves
     return x, mult, record, f, s
+
+
+def _newton_applies(pb: _Problem, kind: str, free) -> bool:
+    """Tell whether :func:`planner.trajopt.hand_newton.newton` takes the problem.
+
+    Equality via points only (hand positions and configurations, tolerance 0; a stop at a
+    given time), a hand-position or configuration end, and no rate bound on the jerk or the
+    acceleration (their rows are checked afterwards like the others, but an active one is
+    common there and the whole NLP then solves twice).
+    """
+    if kind not in ("position", "q") or pb.a_max is not None or pb.j_max is not None:
+        return False
+    return all(
+        v.kind in ("position", "q") and v.tol == 0.0 and not (v.stop and f)
+        for v, f in zip(pb.via, free, strict=True)
+    )
+
+
+def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info: dict, *, prior=None):
+    """Solve the hand cost through the via points by Newton's method: (x, λ_x, record, f, s), or None.
+
+    :func:`planner.trajopt.hand_newton.newton` from the normalized variables and times of
+    ``guess`` (the joint-cost optimum), free times as variables. None (the whole NLP then
+    solves) when it does not converge, or when its motion is not strictly within every
+    inequality the whole NLP imposes: the variable bounds (joint limits moved inward by the
+    margin, v_max), the rows IPOPT would add between the knots (its cubic within half the
+    margin of a limit, its velocity beyond v_max). Otherwise it is a KKT point of that NLP
+    with every inequality multiplier 0; the record's ``kkt_residual`` is its stationarity.
+    ``prior``: the record of the solve that gave the guess (its solve and build times are
+    added to the record's).
+    """
+    layout, arm = pb.layout, pb.arm
+    x0, s0 = guess
+    found = newton(
+        arm,
+        layout,
+        pb.q0,
+        pb.via,
+        np.asarray(s0, dtype=float),
+        x0,
+        weight=pb.joint_weight,
+        target=pb.target if kind == "position" else None,
+        q_goal=end if kind == "q" else None,
+        free=free,
+    )
+    if found is None:
+        return None
+    lb, ub = bounds_
+    fixed = lb == ub
+    x = np.where(fixed, lb, found["x"])  # q0, the rests, a fixed end: rounding off their values
+    if not np.all(fixed | ((x > lb) & (x < ub))):
+        return None
+    near = _near_limits(layout, *checked_limits(arm, pb.q0, end), pb.q0, end)
+    if interval_excess(layout, x, *near) > 0:
+        return None
+    if vel is not None and velocity_excess(layout, x, vel[1][0]) >= 0:
+        return None
+    _, _, _, U = layout.split(x)
+    f = float(found["f"])
+    info.update(
+        interval_limits="knots",
+        velocity_midpoints=False,
+        joint_weight=pb.joint_weight,
+        hand_jerk=(f - pb.joint_weight * layout.h * float(np.sum(U**2))) / pb.duration**5,
+        via_solves=1,
+        kkt_residual=found["kkt_residual"],
+    )
+    record = {
+        "solver": "newton",
+        "status": "converged",
+        "iterations": found["iterations"],
+        "solve_time": found["time"] + (prior or {}).get("solve_time", 0.0),
+        "build_time": found["build_time"] + (prior or {}).get("build_time", 0.0),
+        "solves": 1,
+        "derivatives": "compiled",
+        "warm_start": False,
+        "constraint_multipliers": found["lam"].tolist(),
+        "midpoint_multipliers": np.zeros((layout.intervals, layout.n)),
+    }
+    return x, np.zeros(layout.size), record, f, found["s"]
 
 
 #: [rad] The largest change of a via configuration the tangent dZ*/ds may predict for the next

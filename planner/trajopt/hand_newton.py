@@ -1,0 +1,681 @@
+"""The hand cost through via points by Newton's method on its KKT system, in B-spline coordinates.
+
+The transcription's motion (:mod:`planner.trajopt.transcription`: constant jerk per interval,
+C² at the knots, uniform knots s_k = k h_s, N = K − 1 intervals) is a uniform cubic B-spline:
+per joint, on interval k at σ = (s − s_k) / h_s,
+
+    q(s) = [(1 − σ)³ c_k + (3σ³ − 6σ² + 4) c_{k+1} + (−3σ³ + 3σ² + 3σ + 1) c_{k+2} + σ³ c_{k+3}] / 6
+
+with N + 3 control points c_0 … c_{N+2} (n,), and the knot states are linear in them
+(:class:`Spline`, the matrix B: q_k = (c_k + 4c_{k+1} + c_{k+2}) / 6, q'_k = (c_{k+2} − c_k) / 2h,
+q''_k = (c_k − 2c_{k+1} + c_{k+2}) / h², u_k = (−c_k + 3c_{k+1} − 3c_{k+2} + c_{k+3}) / h³).
+Rest at q0 is c_0 = c_1 = c_2 = q0, rest at the end c_N = c_{N+1} = c_{N+2} = q_end. So the
+dynamics and the rest conditions vanish: the variables are c_3 … c_{N−1} and q_end (fixed for
+a configuration target), (N − 2) n = 329 for ARMAR at 50 knots, and the problem is
+
+    minimize   f(c) = Σ_k Σ_{i=1,2} (h/2) ‖x⃛(s_k + τ_i)‖² + w h Σ_k ‖u_k‖²      (:mod:`planner.trajopt.nlp`)
+    subject to p(q(s_v)) = p_v (hand position), q(s_v) = q_v (configuration), q'(s_v) = q''(s_v) = 0
+               (stop) at every via point, and p(q_end) = target (a hand-position target)
+
+where each row involves the 4 control points of its interval. The cost of interval k involves
+the same 4, so the Hessian of the Lagrangian is block banded (4 blocks of n: half-bandwidth
+4n − 1), and Newton's step on the KKT system
+
+    [H  Aᵀ] [d]     [∇f]
+    [A  0 ] [λ] = − [g ]
+
+is one banded Cholesky of H (LAPACK ``pbtrf``) and a Schur complement A H⁻¹ Aᵀ of the few
+rows (:func:`newton`; exact Hessian: the interval blocks of :func:`planner.trajopt.nlp._interval_functions`
+compiled, plus λᵀ∇²p of each hand row). An ℓ₁ merit line search keeps it on course from the
+joint-cost optimum it starts from.
+
+Free via times are variables of the same Newton system (the cost does not depend on them on
+the uniform grid; a row's derivative in s_v is its next derivative of the cubic, and q(s) is
+C² in s, so the rows are twice differentiable in s across knots): one Newton run instead of
+a search over solves at fixed times.
+
+Joint limits and rate bounds are not rows: :func:`planner.trajopt.min_jerk` accepts the
+answer only where the motion stays strictly within every bound the whole NLP imposes (then
+it is a KKT point of that NLP, its bound multipliers 0), and solves the whole NLP otherwise.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import re
+import time
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded, lu_factor, lu_solve
+
+from planner._native import (
+    cache_dir,
+    cache_problem,
+    compile_enabled,
+    file_digest,
+    read_checked,
+    store_checked,
+)
+from planner.trajopt.transcription import Layout
+from planner.trajopt.via import MIN_GAP, Via, locate, weights
+
+__all__ = ["Spline", "newton"]
+
+#: Newton's run stops after a full step that moved no control point by more than this [rad]
+#: (and no free time by more than it, normalized): the quadratic convergence then leaves the
+#: iterate ~1e-12 from the KKT point, where the stationarity is checked (:data:`KKT_TOL`).
+FINAL_STEP = 1e-6
+#: The stationarity ‖∇f + Aᵀλ‖∞ / max(1, ‖∇f‖∞) (λ by least squares) at which the run stops
+#: (the benchmark's answers: ~1e-9, the rounding of the 49 intervals' gradients).
+KKT_TOL = 1e-7
+#: [m, rad] The rows' residual at which Newton's run may stop (IPOPT's whole NLP: ~1e-12).
+ROW_TOL = 1e-11
+#: Newton steps before the run is declined (the benchmark's cases take 4–7).
+MAX_ITER = 30
+#: Newton corrections of the rows that bring a trial point back onto them (else its step is
+#: halved), and the residual [m, rad] they bring it to.
+_PROJECTIONS = 6
+_PROJECTED = 1e-12
+
+
+def _b_matrix(h: float) -> np.ndarray:
+    """Return B (4, 4): (q_k, q'_k, q''_k, u_k) = B (c_k, c_{k+1}, c_{k+2}, c_{k+3}) (module docstring)."""
+    return np.array(
+        [
+            [1 / 6, 4 / 6, 1 / 6, 0.0],
+            [-1 / (2 * h), 0.0, 1 / (2 * h), 0.0],
+            [1 / h**2, -2 / h**2, 1 / h**2, 0.0],
+            [-1 / h**3, 3 / h**3, -3 / h**3, 1 / h**3],
+        ]
+    )
+
+
+class Spline:
+    """The transcription of ``layout`` in B-spline coordinates (module docstring).
+
+    ``end_free``: q_end = c_N = c_{N+1} = c_{N+2} is a variable (a hand target), else fixed.
+    The variables c (P, n) are c_3 … c_{N−1} and, when free, q_end: P = N − 2 or N − 3.
+    ``slots`` (N, 4) gives the variable block of each interval's 4 control points (−1: fixed).
+    """
+
+    def __init__(self, layout: Layout, end_free: bool):
+        N, n = layout.intervals, layout.n
+        self.layout, self.end_free = layout, end_free
+        self.B = _b_matrix(layout.h)
+        rows = np.arange(N + 3)
+        block = np.where(rows <= 2, -1, np.minimum(rows, N) - 3)
+        if not end_free:
+            block[rows >= N] = -1
+        self.P = N - 2 if end_free else N - 3
+        self.E = np.zeros((N + 3, self.P))
+        self.E[rows[block >= 0], block[block >= 0]] = 1.0
+        self.slots = block[np.arange(N)[:, None] + np.arange(4)]
+        self._scatter = self._band_scatter(n)
+        self._basis: dict[tuple[float, int], tuple[int, np.ndarray]] = {}  # basis() by (s, order)
+
+    def _band_scatter(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Return (source, destination) flat indices from interval blocks to LAPACK's lower band.
+
+        Blocks (N, 4, n, 4, n), band (4n, P n).
+
+        Entry (k, a, i, b, j) of the blocks is H[slot_a n + i, slot_b n + j] (summed over
+        repeats): kept where both slots are variables and it lies on or below the diagonal.
+        """
+        P, N = self.P, self.layout.intervals
+        k, a, i, b, j = np.meshgrid(*(np.arange(m) for m in (N, 4, n, 4, n)), indexing="ij")
+        row = self.slots[k, a] * n + i
+        col = self.slots[k, b] * n + j
+        keep = (self.slots[k, a] >= 0) & (self.slots[k, b] >= 0) & (row >= col)
+        source = np.nonzero(keep.ravel())[0]
+        destination = ((row - col) * (P * n) + col).ravel()[source]
+        return source, destination
+
+    def control_points(self, c: np.ndarray, q0: np.ndarray, q_end: np.ndarray | None) -> np.ndarray:
+        """Return C (N + 3, n) from the variables c (P, n), the start q0 and a fixed end q_end."""
+        C = self.E @ c
+        C[:3] = q0
+        if not self.end_free:
+            C[self.layout.intervals :] = q_end
+        return C
+
+    def variables(self, C: np.ndarray) -> np.ndarray:
+        """Return the variables c (P, n) of control points C (N + 3, n) (rows 3 … N − 1, and N when free)."""
+        return C[3 : 3 + self.P].copy()
+
+    def pieces(self, C: np.ndarray) -> np.ndarray:
+        """Return Y (N, 4, n): every interval's (q_k, q'_k, q''_k, u_k) (normalized), = B C[k : k + 4]."""
+        N = self.layout.intervals
+        windows = np.stack([C[a : a + N] for a in range(4)], axis=1)  # (N, 4, n)
+        return np.einsum("ab,kbj->kaj", self.B, windows)
+
+    def knots(self, C: np.ndarray) -> np.ndarray:
+        """Return the transcription's normalized variables x (:class:`Layout` order) of C."""
+        N, h = self.layout.intervals, self.layout.h
+        c0, c1, c2 = C[: N + 1], C[1 : N + 2], C[2 : N + 3]
+        Q, V, A = (c0 + 4 * c1 + c2) / 6, (c2 - c0) / (2 * h), (c0 - 2 * c1 + c2) / h**2
+        U = (-C[:N] + 3 * C[1 : N + 1] - 3 * C[2 : N + 2] + C[3 : N + 3]) / h**3
+        return self.layout.stack(Q, V, A, U)
+
+    def from_knots(self, x: np.ndarray) -> np.ndarray:
+        """Return C (N + 3, n) of normalized knot variables x that satisfy the dynamics.
+
+        The inverse of :meth:`knots`:
+
+        c_{k+1} = q_k − h² q''_k / 6 for every knot k, c_0 = 3q_0 − 2c_1 − h q'_0,
+        c_{N+2} = 3q_N − 2c_{N+1} + h q'_N.
+        """
+        Q, V, A, _ = self.layout.split(x)
+        h = self.layout.h
+        mid = Q - h**2 * A / 6
+        first = 3 * Q[0] - 2 * mid[0] - h * V[0]
+        last = 3 * Q[-1] - 2 * mid[-1] + h * V[-1]
+        return np.vstack([first, mid, last])
+
+    def basis(self, s: float, order: int) -> tuple[int, np.ndarray]:
+        """Return (k, b (4,)): the interval of normalized time s and q^(order)(s) = Σ_a b_a c_{k+a}."""
+        key = (float(s), order)
+        if key not in self._basis:
+            k, tau = locate(float(s), self.layout.intervals)
+            self._basis[key] = k, weights(tau, order) @ self.B
+        return self._basis[key]
+
+    def band(self, blocks: np.ndarray) -> np.ndarray:
+        """Return LAPACK's lower band (4n, P n) of the Hessian from interval blocks (N, 4, n, 4, n) in C."""
+        n = self.layout.n
+        source, destination = self._scatter
+        ab = np.bincount(destination, weights=blocks.ravel()[source], minlength=4 * n * self.P * n)
+        return ab.reshape(4 * n, self.P * n)
+
+    def gather(self, window: np.ndarray, k: int) -> np.ndarray:
+        """Return the rows' Jacobian (r, P n) in the variables of a Jacobian (r, 4, n) in C[k : k + 4]."""
+        r, n = window.shape[0], self.layout.n
+        out = np.zeros((r, self.P * n))
+        for a, slot in enumerate(self.slots[k]):
+            if slot >= 0:
+                out[:, slot * n : slot * n + n] += window[:, a]
+        return out
+
+
+_FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # arm → {name: CasADi Function}
+
+
+def _hand_point(arm):
+    """Return SX Functions of the hand position p(z) (3,).
+
+    (z, λ) → (p, J_p (3, n), ∇²_z(λᵀ p) (n, n)) and z → (p, J_p).
+    """
+    import casadi as ca
+
+    z, lam = ca.SX.sym("z", arm.n), ca.SX.sym("lam", 3)
+    p = ca.densify(arm.fk_symbolic(z)[:3, 3])
+    J = ca.densify(ca.jacobian(p, z))
+    return (
+        ca.Function("hand_point", [z, lam], [p, J, ca.densify(ca.hessian(ca.dot(lam, p), z)[0])]),
+        ca.Function("hand_point_jacobian", [z], [p, J]),
+    )
+
+
+def _library_key(arm) -> str:
+    """Return the cache key of an arm's compiled interval functions.
+
+    From the arm, CasADi's version, the sources that build them and their compiler flags.
+    """
+    import casadi as ca
+
+    from planner.trajopt import nlp
+
+    record = {
+        "arm": nlp._arm_record(arm)[:4],
+        "casadi": ca.__version__,  # type: ignore[attr-defined]  # casadi.pyi omits __version__
+        "sources": [file_digest(path) for path in nlp._SOURCES[:1] + nlp._SOURCES[2:]],
+        "cflags": nlp._CFLAGS,
+    }
+    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:32]
+
+
+def _interval_library(arm):
+    """Return (interval_cost, jac_interval_cost, interval_hess) of ``arm``, compiled, or None.
+
+    The library :func:`planner.trajopt.nlp._compiled` builds (and caches) from
+    :func:`planner.trajopt.nlp._interval_functions`; its path is kept in the cache folder
+    under :func:`_library_key`, so a later process loads it without generating its C again
+    (~1.4 s for ARMAR). None when compiling is disabled or fails (the caller declines).
+    """
+    import casadi as ca
+
+    from planner.trajopt import nlp
+
+    if not compile_enabled():
+        return None
+    folder = cache_dir()
+    usable = cache_problem(folder) is None
+    record = os.path.join(folder, f"hand-library-{_library_key(arm)}.json")
+    library = None
+    raw = read_checked(record) if usable else None
+    if raw is not None:
+        with contextlib.suppress(ValueError, KeyError, TypeError):
+            path, digest = json.loads(raw)["library"]
+            from planner._native import trusted_library
+
+            library = path if trusted_library(path, digest) else None
+    if library is None:
+        if arm not in nlp._COMPILED:
+            functions = nlp._interval_functions(arm)
+            tag = re.sub(r"[^A-Za-z0-9]+", "_", f"hand_jerk_{arm.name}_{arm.n}")  # as HandNLP's
+            nlp._COMPILED[arm] = nlp._compiled(list(functions), tag, differentiated=[functions[0]])
+        compiled = nlp._COMPILED[arm]
+        if compiled is None:
+            return None
+        library = compiled[1]
+        if usable:
+            with contextlib.suppress(OSError):
+                store_checked(record, json.dumps({"library": [library, file_digest(library)]}).encode())
+    cost = ca.external("interval_cost", library)
+    return cost, cost.jacobian(), ca.external("interval_hess", library)
+
+
+def _functions(arm, N: int) -> dict | None:
+    """Return the arm's Functions for N intervals, or None (no compiled derivatives).
+
+    {"point", "point_jacobian": :func:`_hand_point`, "maps": the interval cost, its
+    gradient and Hessian mapped over N intervals}.
+    """
+    from planner.trajopt import nlp
+
+    per_arm = _FUNCTIONS.setdefault(arm, {})
+    if "hand_point" not in per_arm:
+        per_arm["hand_point"] = _hand_point(arm)
+        per_arm["library"] = _interval_library(arm)
+    if per_arm["library"] is None:
+        return None
+    if N not in per_arm:
+        per_arm[N] = [nlp._mapped(fn, N) for fn in per_arm["library"]]
+    return {"point": per_arm["hand_point"][0], "point_jacobian": per_arm["hand_point"][1], "maps": per_arm[N]}
+
+
+class _Buffered:
+    """A CasADi Function evaluated on numpy buffers (no DM conversion): dense outputs, column-major, flat.
+
+    Its own buffers: one per solve, so concurrent solves do not share them.
+    """
+
+    def __init__(self, fn):
+        self.buffer, self.run = fn.buffer()
+        self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.out = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, a in enumerate(self.args):
+            self.buffer.set_arg(i, memoryview(a))
+        for i, o in enumerate(self.out):
+            self.buffer.set_res(i, memoryview(o))
+        if not all(fn.sparsity_out(i).is_dense() for i in range(fn.n_out())):
+            raise ValueError(f"{fn.name()}: a sparse output")
+
+    def __call__(self, *values) -> list[np.ndarray]:
+        """Return copies of the outputs at the inputs (arrays, read column-major)."""
+        for a, value in zip(self.args, values, strict=True):
+            a[:] = np.ravel(value, order="F")
+        self.run()
+        return [o.copy() for o in self.out]
+
+
+@dataclass
+class _Rows:
+    """The rows at one point: their values g (r,), Jacobian (r, P n) in c, and ∂g/∂s (r,) (free times)."""
+
+    g: np.ndarray
+    A: np.ndarray
+    ds: np.ndarray
+    k: int  # the interval of its 4 control points
+    window: np.ndarray  # its Jacobian (r, 4, n) in C[k : k + 4]
+
+
+class _Problem:
+    """f, its derivatives and the rows at control points C (see :func:`newton`)."""
+
+    def __init__(self, arm, spline: Spline, q0, q_end, vias, target, weight: float, functions: dict):
+        self.arm, self.spline, self.q0, self.q_end = arm, spline, q0, q_end
+        self.vias, self.target, self.w = vias, target, weight
+        self.point = _Buffered(functions["point"])
+        self.point_jacobian = _Buffered(functions["point_jacobian"])
+        self.cost_map, self.jac_map, self.hess_map = (_Buffered(fn) for fn in functions["maps"])
+        n, h = spline.layout.n, spline.layout.h
+        self.n, self.h = n, h
+        self.B_n = np.kron(spline.B, np.eye(n))  # (q_k, q'_k, q''_k, u_k) stacked = B_n C[k : k + 4] stacked
+        # the rows: (kind, value, via index or None); the target a position row at s = 1
+        self.rows: list[tuple[str, np.ndarray, int | None]] = []
+        for i, v in enumerate(vias):
+            self.rows.append(("position" if v.kind == "position" else "q", v.value, i))
+            if v.stop:
+                self.rows += [("velocity", np.zeros(n), i), ("acceleration", np.zeros(n), i)]
+        if target is not None:
+            self.rows.append(("position", np.asarray(target, dtype=float), None))
+        self.size = sum(3 if kind == "position" else n for kind, _, _ in self.rows)
+
+    def cost(self, C: np.ndarray) -> float:
+        """Return f(C), normalized."""
+        Y = self.spline.pieces(C)
+        hand = float(np.sum(self.cost_map(Y.reshape(len(Y), -1).T, self.h)[0]))
+        return hand + self.w * self.h * float(np.sum(Y[:, 3] ** 2))
+
+    def gradient(self, C: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """Return (f, ∇_C f (N + 3, n), the pieces Y (N, 4, n) of C)."""
+        sp, n, h = self.spline, self.n, self.h
+        Y = sp.pieces(C)
+        N = len(Y)
+        flat = Y.reshape(N, -1).T
+        hand = float(np.sum(self.cost_map(flat, h)[0]))
+        grad_y = self.jac_map(flat, h, np.zeros(0))[0].reshape(N, 4, n)
+        grad_y[:, 3] += 2 * self.w * h * Y[:, 3]
+        f = hand + self.w * h * float(np.sum(Y[:, 3] ** 2))
+        grad_window = np.einsum("ab,kaj->kbj", sp.B, grad_y)
+        grad = np.zeros_like(C)
+        for a in range(4):
+            grad[a : a + N] += grad_window[:, a]
+        return f, grad, Y
+
+    def hessian_blocks(self, Y: np.ndarray) -> np.ndarray:
+        """Return the Hessian of f in C as interval blocks (N, 4, n, 4, n), from the pieces Y (N, 4, n)."""
+        N, n = len(Y), self.n
+        hess_y = self.hess_map(Y.reshape(N, -1).T, self.h)[0].reshape(N, 4 * n, 4 * n)  # symmetric
+        u = np.arange(3 * n, 4 * n)
+        hess_y[:, u, u] += 2 * self.w * self.h
+        return (self.B_n.T @ hess_y @ self.B_n).reshape(N, 4, n, 4, n)
+
+    def order(self, kind: str) -> int:
+        """Return the derivative order of a row kind (position and q: 0, velocity 1, acceleration 2)."""
+        return {"position": 0, "q": 0, "velocity": 1, "acceleration": 2}[kind]
+
+    def evaluate_rows(self, C, s, *, jacobian: bool = False, lam=None, blocks=None, free=None):
+        """Return the rows' values at control points C and times s, with their derivatives on request.
+
+        Returns (g (m,), [_Rows per row group], (H_cs, H_ss)). With ``jacobian``, each row
+        group's Jacobian in c and ∂g/∂s_v (for the ``free`` times, (m,) bool); with ``lam``
+        (m,) also the curvature of λᵀg: added into ``blocks`` (interval Hessian blocks
+        (N, 4, n, 4, n) in C), and H_cs (P n, m_s), H_ss (m_s, m_s) of the free times.
+        """
+        sp = self.spline
+        out: list[_Rows] = []
+        values = []
+        free_index = {} if free is None else {int(i): j for j, i in enumerate(np.nonzero(free)[0])}
+        m_s = len(free_index)
+        H_cs, H_ss = np.zeros((sp.P * self.n, m_s)), np.zeros((m_s, m_s))
+        offset = 0
+        for kind, value, i in self.rows:
+            si = 1.0 if i is None else float(s[i])
+            order = self.order(kind)
+            k, b = sp.basis(si, order)
+            window = C[k : k + 4]
+            q = b @ window
+            Hp = None
+            if kind != "position":
+                g, D = q - value, np.eye(self.n)
+            elif lam is not None:
+                p, D, Hp = self.point(q, lam[offset : offset + 3])
+                D, Hp = D.reshape(self.n, 3).T, Hp.reshape(self.n, self.n)
+                g = p - value
+            elif jacobian:
+                p, D = self.point_jacobian(q)
+                D = D.reshape(self.n, 3).T
+                g = p - value
+            else:
+                g = self.arm.position(q) - value
+            values.append(g)
+            r = g.size
+            offset += r
+            if not jacobian and lam is None:
+                continue
+            jac_window = D[:, None, :] * b[None, :, None]
+            A = sp.gather(jac_window, k)
+            ds = np.zeros(r)
+            j = free_index.get(i) if i is not None else None
+            if j is not None:
+                _, b1 = sp.basis(si, order + 1)
+                ds = D @ (b1 @ window)
+            if j is not None and lam is not None:
+                _, b2 = sp.basis(si, order + 2)
+                q1, q2 = b1 @ window, b2 @ window
+                ell = lam[offset - r : offset]
+                # ∂²(λᵀg)/∂s² and ∂²(λᵀg)/∂s∂C: the chain rule through q(s), q'(s), q''(s)
+                curv = ell @ D @ q2
+                cross = np.outer(b1, D.T @ ell)  # (4, n)
+                if Hp is not None:
+                    curv += q1 @ Hp @ q1
+                    cross += np.outer(b, Hp @ q1)
+                H_ss[j, j] += curv
+                H_cs[:, j] += sp.gather(cross.reshape(1, 4, self.n), k).ravel()
+            if Hp is not None and blocks is not None:
+                blocks[k] += np.einsum("a,ij,b->aibj", b, Hp, b)
+            out.append(_Rows(g, A, ds, k, jac_window))
+        g_all = np.concatenate(values) if values else np.zeros(0)
+        return g_all, out, (H_cs, H_ss)
+
+
+def _factor(spline: Spline, blocks, rows: list[_Rows], rho: float) -> tuple[np.ndarray, float, float]:
+    """Return (banded Cholesky factor, ρ, δ) of H + ρ AᵀA + δI, positive definite.
+
+    H (the interval ``blocks``) when it is positive definite itself (ρ = δ = 0); else with
+    the augmented Lagrangian's term ρ AᵀA (``rows``: each row group's Jacobian on its
+    interval, within the band), from the last iterate's ρ (or 10⁻⁸ ‖H‖ / ‖AᵀA‖) × 100ʲ, j < 6: the
+    same Newton step (A d = −g makes ρ AᵀA d = −ρ Aᵀg, moved into the multipliers, λ = λ' − ρ g),
+    and positive definite for a large enough ρ wherever the Hessian is positive definite on
+    the rows' null space (a strict minimum). Failing that, H + δI (δ from 10⁻⁸ ‖H‖): a
+    shortened step, never taken as the answer.
+    """
+    ab = spline.band(blocks)
+    if rho == 0.0:
+        with contextlib.suppress(LinAlgError):
+            return cholesky_banded(ab, lower=True, check_finite=False), 0.0, 0.0
+    penalty = np.zeros_like(blocks)
+    for r in rows:
+        penalty[r.k] += np.einsum("rai,rbj->aibj", r.window, r.window)
+    ab_penalty = spline.band(penalty)
+    scale = float(np.max(np.abs(ab[0])))
+    rho = rho or 1e-8 * scale / max(float(np.max(np.abs(ab_penalty[0]))), 1e-300)
+    for _ in range(6):
+        with contextlib.suppress(LinAlgError):
+            return cholesky_banded(ab + rho * ab_penalty, lower=True, check_finite=False), rho, 0.0
+        rho *= 100.0
+    delta = 1e-8 * scale
+    for _ in range(12):
+        shifted = ab.copy()
+        shifted[0] += delta
+        with contextlib.suppress(LinAlgError):
+            return cholesky_banded(shifted, lower=True, check_finite=False), 0.0, delta
+        delta *= 10.0
+    raise LinAlgError("the Hessian stays indefinite")
+
+
+def newton(
+    arm,
+    layout: Layout,
+    q0: np.ndarray,
+    vias: tuple[Via, ...],
+    s0: np.ndarray,
+    x0: np.ndarray,
+    *,
+    weight: float,
+    target: np.ndarray | None = None,
+    q_goal: np.ndarray | None = None,
+    free: np.ndarray | None = None,
+) -> dict | None:
+    """Solve the hand cost through ``vias`` by Newton's method on the KKT system (module docstring).
+
+    Parameters
+    ----------
+    arm : Arm
+    layout : Layout
+        The transcription (n joints, K knots).
+    q0 : array (n,)
+        The start [rad], at rest.
+    vias : tuple of Via
+        Hand positions and configurations with tolerance 0 (equalities), with or without stop.
+    s0 : array (m,)
+        The via points' normalized times (the start of the free ones).
+    x0 : array
+        Normalized knot variables to start from (e.g. the joint-cost optimum), satisfying
+        the dynamics and the rest conditions.
+    weight : float
+        w [m²/rad²] of the joint regularization.
+    target, q_goal : array (3,) or (n,)
+        The hand position at the end, or the end configuration (exactly one).
+    free : array of bool (m,), optional
+        Which via times are variables.
+
+    Returns
+    -------
+    dict or None
+        {"x": normalized knot variables, "s": times (m,), "f": normalized cost, "lam": the
+        rows' multipliers (via rows in order, then the target's), "iterations", "time" [s]
+        of the run, "build_time" [s] of its functions (0 once built in the process),
+        "kkt_residual": ‖∇f + Aᵀλ‖∞ / max(1, ‖∇f‖∞) in the variables (the whole NLP's
+        stationarity with its dynamics multipliers eliminated), "rows": the largest row
+        residual [m, rad]}; None when it does not converge within :data:`MAX_ITER` steps,
+        the Hessian needs a shift at the answer (not a proven minimum there), a free time
+        leaves its gaps, or the compiled derivatives are unavailable.
+    """
+    start = time.perf_counter()
+    functions = _functions(arm, layout.intervals)
+    if functions is None:
+        return None
+    built = time.perf_counter()
+    spline = Spline(layout, end_free=q_goal is None)
+    pb = _Problem(arm, spline, q0, q_goal, vias, target, weight, functions)
+    free = np.zeros(len(vias), dtype=bool) if free is None else np.asarray(free, dtype=bool)
+    free_idx = np.nonzero(free)[0]
+    m_s = free_idx.size
+    C = spline.control_points(spline.variables(spline.from_knots(x0)), q0, q_goal)
+    s = np.array(s0, dtype=float)
+    lam: np.ndarray | None = None
+    rho, last = 0.0, np.inf  # last: the size of the last step when it was a full Newton step
+    for iteration in range(MAX_ITER + 1):
+        f, grad_C, Y = pb.gradient(C)
+        grad = (spline.E.T @ grad_C).ravel()
+        if lam is None or last <= FINAL_STEP:  # the multipliers by least squares of ∇L = 0
+            g, rows, _ = pb.evaluate_rows(C, s, jacobian=True, free=free)
+            A = np.vstack([r.A for r in rows])
+            A_s = _time_columns(rows, free_idx, pb)
+            lam = -np.linalg.lstsq(np.hstack([A, A_s]).T, np.r_[grad, np.zeros(m_s)], rcond=None)[0]
+            residual = float(np.max(np.abs(np.r_[grad + A.T @ lam, A_s.T @ lam])))
+            residual /= max(1.0, float(np.max(np.abs(grad))))
+            viol = float(np.max(np.abs(g), initial=0.0))
+            if last <= FINAL_STEP and residual <= KKT_TOL and viol <= ROW_TOL:
+                return {
+                    "x": spline.knots(C),
+                    "s": s,
+                    "f": f,
+                    "lam": lam,
+                    "iterations": iteration,
+                    "time": time.perf_counter() - built,
+                    "build_time": built - start,
+                    "kkt_residual": residual,
+                    "rows": viol,
+                }
+        if iteration == MAX_ITER:
+            return None
+        blocks = pb.hessian_blocks(Y)
+        g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, blocks=blocks, free=free)
+        A, A_s = np.vstack([r.A for r in rows]), _time_columns(rows, free_idx, pb)
+        try:
+            factor, rho, shift = _factor(spline, blocks, rows, rho)
+        except LinAlgError:
+            return None
+        if rho > 0:  # the penalty ρ‖g‖²/2 on the time rows too
+            H_cs, H_ss = H_cs + rho * A.T @ A_s, H_ss + rho * A_s.T @ A_s
+        kkt = _Kkt(factor, A, A_s, H_cs, H_ss)
+        d_c, d_s, lam_new = kkt.step(grad, np.zeros(m_s), g)
+        lam = lam_new - rho * g  # the multipliers of the unpenalized system
+        accepted = _line_search(pb, kkt, (C, s, f, lam), (d_c, d_s), free_idx, float(grad @ d_c))
+        if accepted is None:
+            return None
+        C, s, alpha = accepted
+        step = max(float(np.max(np.abs(d_c))), float(np.max(np.abs(d_s), initial=0.0)))
+        last = step if alpha == 1.0 and shift == 0.0 else np.inf
+    return None
+
+
+def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: float):
+    """Return (C, s, α) of the accepted step from ``point`` along ``direction``, or None.
+
+    ``point`` = (C, s, f, λ), ``direction`` = (d_c, d_s), ``slope`` = ∇fᵀd_c. Feasible
+    steps: the trial point α d, projected back onto the rows by Newton's corrections within
+    the span of H⁻¹Aᵀ (the rows' Jacobian taken at the trial point: quadratic convergence,
+    :data:`_PROJECTIONS` at most, to :data:`_PROJECTED`), accepted where the Lagrangian
+    decreases (Armijo, within its rounding at the answer, ~1e-13 of f over 49 intervals);
+    else α halved, down to 10⁻⁸.
+    """
+    spline = pb.spline
+    C, s, f, lam = point
+    d_c, d_s = direction
+    c_vars = spline.variables(C)
+    P, n = c_vars.shape
+    alpha = 1.0
+    while alpha > 1e-8:
+        s_try = s.copy()
+        s_try[free_idx] += alpha * d_s
+        c_try = c_vars + alpha * d_c.reshape(P, n)
+        for _ in range(_PROJECTIONS if _ordered(s_try) else 0):
+            C_try = spline.control_points(c_try, pb.q0, pb.q_end)
+            g_try, rows_try, _ = pb.evaluate_rows(C_try, s_try, jacobian=True)
+            if float(np.max(np.abs(g_try), initial=0.0)) <= _PROJECTED:
+                merit = pb.cost(C_try) + float(lam @ g_try)
+                if merit <= f + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
+                    return C_try, s_try, alpha
+                break
+            A_try = np.vstack([r.A for r in rows_try])
+            c_try = c_try - (kkt.X @ np.linalg.solve(A_try @ kkt.X, g_try)).reshape(P, n)
+        alpha /= 2.0
+    return None
+
+
+class _Kkt:
+    """Newton's KKT system at one iterate, factored: H (banded Cholesky), the rows A, and the free times.
+
+    Solves  H d_c + H_cs d_s + Aᵀλ = −r_c,  H_sc d_c + H_ss d_s + A_sᵀλ = −r_s,
+    A d_c + A_s d_s = −r_g  by eliminating d_c = −H⁻¹(r_c + H_cs d_s + Aᵀλ): the rest is a
+    small dense system in (d_s, λ), LU-factored once.
+    """
+
+    def __init__(self, factor, A, A_s, H_cs, H_ss):
+        self.factor, self.A, self.H_cs = factor, A, H_cs
+        self.m_s = A_s.shape[1]
+        solved = cho_solve_banded((factor, True), np.column_stack([A.T, H_cs]), check_finite=False)
+        self.X, self.Xs = solved[:, : A.shape[0]], solved[:, A.shape[0] :]
+        if self.m_s:
+            K12 = A_s.T - H_cs.T @ self.X
+            K = np.block([[H_ss - H_cs.T @ self.Xs, K12], [K12.T, -A @ self.X]])
+        else:
+            K = -A @ self.X
+        self.lu = lu_factor(K)
+
+    def step(self, r_c, r_s, r_g):
+        """Return (d_c, d_s, λ) for the right-hand sides (r_c, r_s, r_g)."""
+        y = cho_solve_banded((self.factor, True), r_c, check_finite=False)
+        top = -r_s + self.H_cs.T @ y if self.m_s else np.zeros(0)
+        sol = lu_solve(self.lu, np.r_[top, -r_g + self.A @ y])
+        d_s, lam = sol[: self.m_s], sol[self.m_s :]
+        d_c = -(y + self.Xs @ d_s + self.X @ lam)
+        return d_c, d_s, lam
+
+
+def _ordered(s: np.ndarray) -> bool:
+    """Whether the normalized times keep :data:`~planner.trajopt.via.MIN_GAP` from each other and the ends."""
+    gaps = np.diff(np.r_[0.0, s, 1.0])
+    return bool(np.all(gaps >= MIN_GAP))
+
+
+def _time_columns(rows, free_idx, pb) -> np.ndarray:
+    """Return ∂g/∂s (rows, free times): each row group's derivative in its own via point's time."""
+    total = sum(r.g.size for r in rows)
+    out = np.zeros((total, free_idx.size))
+    col = {int(i): j for j, i in enumerate(free_idx)}
+    offset = 0
+    for (_, _, i), r in zip(pb.rows, rows, strict=True):
+        if i is not None and int(i) in col:
+            out[offset : offset + r.g.size, col[int(i)]] = r.ds
+        offset += r.g.size
+    return out
