@@ -75,8 +75,12 @@ FINAL_STEP = 1e-6
 KKT_TOL = 1e-7
 #: [m, rad] The rows' residual at which Newton's run may stop (IPOPT's whole NLP: ~1e-12).
 ROW_TOL = 1e-11
-#: Newton steps before the run is declined (the benchmark's cases take 4–7).
-MAX_ITER = 30
+#: Newton steps before the run is declined (the benchmark's cases take 6–8).
+MAX_ITER = 20
+#: Steps with the shifted Hessian H + δI (no ρ made H + ρAᵀA positive definite) before the
+#: run is declined (the benchmark's cases take 0–3: the joint-cost start is not yet in the
+#: convex region; with w = 1e-4 a run stayed shifted for 30 steps).
+MAX_SHIFTED = 5
 #: Newton corrections of the rows that bring a trial point back onto them (else its step is
 #: halved), and the residual [m, rad] they bring it to.
 _PROJECTIONS = 6
@@ -552,6 +556,7 @@ def newton(
     s = np.array(s0, dtype=float)
     lam: np.ndarray | None = None
     rho, last = 0.0, np.inf  # last: the size of the last step when it was a full Newton step
+    shifted = 0  # steps taken with H + δI
     for iteration in range(MAX_ITER + 1):
         f, grad_C, Y = pb.gradient(C)
         grad = (spline.E.T @ grad_C).ravel()
@@ -595,6 +600,9 @@ def newton(
         C, s, alpha = accepted
         step = max(float(np.max(np.abs(d_c))), float(np.max(np.abs(d_s), initial=0.0)))
         last = step if alpha == 1.0 and shift == 0.0 else np.inf
+        shifted += shift > 0.0
+        if shifted > MAX_SHIFTED:  # far from a convex region: the whole NLP's interior point does better
+            return None
     return None
 
 
