@@ -573,12 +573,12 @@ def _via_cases(arm, rng, knots: int):
                 dict(
                     hand, cost="joint", via=[Via.hand(p, **g) for p, g in zip(positions, given, strict=True)]
                 ),
-                True,
+                "reduced",
             ),
             (
                 "5 hand positions, free times, joint cost",
                 dict(hand, cost="joint", via=[Via.hand(p) for p in positions]),
-                True,
+                "reduced",
             ),
             (
                 "5 hand poses within 5 mm and 0.1 rad, given times, joint cost",
@@ -596,22 +596,22 @@ def _via_cases(arm, rng, knots: int):
                     cost="joint",
                     via=[Via.hand(P, tol=0.005, rot_tol=0.1, **g) for P, g in zip(poses, free, strict=True)],
                 ),
-                True,
+                "reduced",
             ),
             (
-                "5 hand positions, given times, hand cost (IPOPT)",
+                "5 hand positions, given times, hand cost",
                 dict(hand_cost, via=[Via.hand(p, **g) for p, g in zip(positions, given, strict=True)]),
-                False,
+                "newton",
             ),
             (
-                "5 hand positions, free times, hand cost (IPOPT + time search)",
+                "5 hand positions, free times, hand cost",
                 dict(hand_cost, via=[Via.hand(p) for p in positions]),
-                False,
+                "newton",
             ),
             (
-                "5 configurations, given times, hand cost (IPOPT)",
+                "5 configurations, given times, hand cost",
                 dict(hand_cost, via=[Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]),
-                False,
+                "newton",
             ),
         ],
         positions,
@@ -620,18 +620,26 @@ def _via_cases(arm, rng, knots: int):
 
 
 @contextlib.contextmanager
-def _whole_nlp():
-    """min_jerk without the reduced via problem: the whole transcription NLP, as before it."""
+def _whole_nlp(kind):
+    """min_jerk without the reduced via problem ("reduced") or Newton's method ("newton").
+
+    The whole transcription NLP by IPOPT, as before them (the hand cost: from the joint-cost
+    optimum, with IPOPT's time search for free times).
+    """
     module = sys.modules["planner.trajopt.min_jerk"]
 
     def declined(*args, **kwargs):
         raise module._NotReduced
 
-    original, module._solve_reduced = module._solve_reduced, declined
+    name, replacement = (
+        ("_solve_reduced", declined) if kind == "reduced" else ("_solve_newton", lambda *a, **k: None)
+    )
+    original = getattr(module, name)
+    setattr(module, name, replacement)
     try:
         yield
     finally:
-        module._solve_reduced = original
+        setattr(module, name, original)
 
 
 def _via_row(arm, label: str, kwargs: dict, repeat: int, knots: int) -> tuple:
@@ -654,6 +662,8 @@ def _via_row(arm, label: str, kwargs: dict, repeat: int, knots: int) -> tuple:
         if info.get("kkt_joints") == arm.n and any(rec["kind"] != "q" for rec in info["via"])
         else info["solver"]
     )
+    if info.get("kkt_residual") is not None:
+        path += f" (KKT residual {info['kkt_residual']:.1e})"
     return (
         f"`min_jerk` {label}, {knots} knots",
         f"{1e3 * _median(solves):.1f}",
@@ -672,7 +682,7 @@ def bench_via(repeat: int, knots: int) -> list:
     for label, kwargs, before in cases:
         rows.append(_via_row(arm, label, kwargs, repeat, knots))
         if before:
-            with _whole_nlp():
+            with _whole_nlp(before):
                 rows.append(_via_row(arm, label + " — whole NLP (before)", kwargs, repeat, knots))
     rows.append(_derivative_free(arm, cases[0][1], cases[1][1]))
     rows += bench_drake_via(arm, positions, times, repeat)

@@ -25,9 +25,13 @@ the same 4, so the Hessian of the Lagrangian is block banded (4 blocks of n: hal
     [A  0 ] [λ] = − [g ]
 
 is one banded Cholesky of H (LAPACK ``pbtrf``) and a Schur complement A H⁻¹ Aᵀ of the few
-rows (:func:`newton`; exact Hessian: the interval blocks of :func:`planner.trajopt.nlp._interval_functions`
-compiled, plus λᵀ∇²p of each hand row). An ℓ₁ merit line search keeps it on course from the
-joint-cost optimum it starts from.
+rows (:func:`newton`; exact Hessian: the interval blocks of
+:func:`planner.trajopt.nlp._interval_functions` compiled, plus λᵀ∇²p of each hand row).
+Where H is indefinite, H + ρAᵀA (the augmented Lagrangian's term: the same step, ρ g moved
+into the multipliers), else H + δI (a shortened step, never the answer's). From the
+joint-cost optimum it starts from, the steps stay feasible: each trial point is projected
+back onto the rows (Newton corrections within the span of H⁻¹Aᵀ) and accepted where the
+Lagrangian decreases (Armijo; else the step is halved).
 
 Free via times are variables of the same Newton system (the cost does not depend on them on
 the uniform grid; a row's derivative in s_v is its next derivative of the cubic, and q(s) is
@@ -42,6 +46,7 @@ it is a KKT point of that NLP, its bound multipliers 0), and solves the whole NL
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
 import os
@@ -99,6 +104,26 @@ def _b_matrix(h: float) -> np.ndarray:
     )
 
 
+@functools.lru_cache(maxsize=16)
+def _band_scatter(N: int, n: int, end_free: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Return (source, destination) flat indices from interval blocks to LAPACK's lower band.
+
+    Blocks (N, 4, n, 4, n) in the control points, band (4n, P n) in the variables
+    (:class:`Spline`): entry (k, a, i, b, j) of the blocks is H[slot_a n + i, slot_b n + j]
+    (summed over repeats), kept where both slots are variables and it lies on or below the
+    diagonal. Cached: ~3 ms to build for ARMAR at 50 knots.
+    """
+    slots = Spline.slot_map(N, end_free)
+    P = N - 2 if end_free else N - 3
+    k, a, i, b, j = np.meshgrid(*(np.arange(m) for m in (N, 4, n, 4, n)), indexing="ij")
+    row = slots[k, a] * n + i
+    col = slots[k, b] * n + j
+    keep = (slots[k, a] >= 0) & (slots[k, b] >= 0) & (row >= col)
+    source = np.nonzero(keep.ravel())[0]
+    destination = ((row - col) * (P * n) + col).ravel()[source]
+    return source, destination
+
+
 class Spline:
     """The transcription of ``layout`` in B-spline coordinates (module docstring).
 
@@ -112,32 +137,27 @@ class Spline:
         self.layout, self.end_free = layout, end_free
         self.B = _b_matrix(layout.h)
         rows = np.arange(N + 3)
-        block = np.where(rows <= 2, -1, np.minimum(rows, N) - 3)
-        if not end_free:
-            block[rows >= N] = -1
+        block = self.blocks(N, end_free)
         self.P = N - 2 if end_free else N - 3
         self.E = np.zeros((N + 3, self.P))
         self.E[rows[block >= 0], block[block >= 0]] = 1.0
-        self.slots = block[np.arange(N)[:, None] + np.arange(4)]
-        self._scatter = self._band_scatter(n)
+        self.slots = self.slot_map(N, end_free)
+        self._scatter = _band_scatter(N, n, end_free)
         self._basis: dict[tuple[float, int], tuple[int, np.ndarray]] = {}  # basis() by (s, order)
 
-    def _band_scatter(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Return (source, destination) flat indices from interval blocks to LAPACK's lower band.
+    @staticmethod
+    def blocks(N: int, end_free: bool) -> np.ndarray:
+        """Return the variable block (N + 3,) of each control point: rows 3 … N − 1, then q_end; −1 fixed."""
+        rows = np.arange(N + 3)
+        block = np.where(rows <= 2, -1, np.minimum(rows, N) - 3)
+        if not end_free:
+            block[rows >= N] = -1
+        return block
 
-        Blocks (N, 4, n, 4, n), band (4n, P n).
-
-        Entry (k, a, i, b, j) of the blocks is H[slot_a n + i, slot_b n + j] (summed over
-        repeats): kept where both slots are variables and it lies on or below the diagonal.
-        """
-        P, N = self.P, self.layout.intervals
-        k, a, i, b, j = np.meshgrid(*(np.arange(m) for m in (N, 4, n, 4, n)), indexing="ij")
-        row = self.slots[k, a] * n + i
-        col = self.slots[k, b] * n + j
-        keep = (self.slots[k, a] >= 0) & (self.slots[k, b] >= 0) & (row >= col)
-        source = np.nonzero(keep.ravel())[0]
-        destination = ((row - col) * (P * n) + col).ravel()[source]
-        return source, destination
+    @classmethod
+    def slot_map(cls, N: int, end_free: bool) -> np.ndarray:
+        """Return the variable block (N, 4) of each interval's 4 control points (−1: fixed)."""
+        return cls.blocks(N, end_free)[np.arange(N)[:, None] + np.arange(4)]
 
     def control_points(self, c: np.ndarray, q0: np.ndarray, q_end: np.ndarray | None) -> np.ndarray:
         """Return C (N + 3, n) from the variables c (P, n), the start q0 and a fixed end q_end."""

@@ -1048,14 +1048,23 @@ def min_jerk(
         (:mod:`planner.trajopt.reduced`; Newton's method from the last solve within a time
         search) and the joint QP through them gives the motion, which is the whole NLP's
         optimum when no inequality binds (``info["kkt_joints"]`` = n; ``status`` that of the
-        last small solve, "newton" for Newton's); otherwise, and for the hand cost, IPOPT
-        solves the whole transcription, started from that joint-cost optimum (or the joint QP through
-        numeric-IK configurations of the hand points). The result's
+        last small solve, "newton" for Newton's); otherwise IPOPT solves the whole
+        transcription, started from that joint-cost optimum (or the joint QP through
+        numeric-IK configurations of the hand points). The hand cost through equality via
+        points (hand positions and configurations of tolerance 0, stops at given times) to a
+        hand position or a configuration, without a_max or j_max, is solved from that
+        joint-cost optimum (at fixed times) by Newton's method on its KKT system in B-spline
+        coordinates, the free times among its variables (:mod:`planner.trajopt.hand_newton`;
+        ``info["solver"]`` "newton", ``info["kkt_residual"]`` its stationarity); its answer
+        is returned only where the motion is strictly within every bound the whole NLP
+        imposes (then a KKT point of it, every bound multiplier 0; ``multipliers`` are then
+        0), else IPOPT solves the whole NLP as above. The result's
         ``info["via"]`` lists per via point its time t [s], ``free``, ``error`` (max_j |Δq_j|
         [rad] or the hand's distance [m]), ``rot_error`` [rad] (a pose), ``speed`` and
         ``acceleration`` (a stop), all on the exact cubic, and ``info["via_solves"]`` the
-        solves of the time search (1 when every time is given); a via missed by more than
-        ``via.VIA_SLACK`` beyond its tolerance raises NotConverged (status "via_missed").
+        solves of the time search (1 when every time is given, and for Newton's run); a via
+        missed by more than ``via.VIA_SLACK`` beyond its tolerance raises NotConverged
+        (status "via_missed").
     dt : float, optional
         Return samples every ≈ dt [s] of the exact piecewise cubic (T/round(T/dt)); dt in
         [``MIN_DT``, ``MAX_DT``] and T / dt + 1 ≤ ``MAX_SAMPLES``, checked before the solve.

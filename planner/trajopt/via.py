@@ -47,8 +47,11 @@ configurations, :func:`planner.trajopt.reduced.time_hessian` through hand via po
 configurations' response included), else BFGS. 5 free via points take 5–6 solves with
 Newton's step against 15–20 with BFGS's (benchmarks/trajopt.md, "Via points", with
 Nelder–Mead over the same times for comparison).
-The time as a variable of one NLP was not chosen: it makes even the joint cost nonconvex
-(the times multiply the knot states) and breaks the uniform grid.
+The time as a variable of the transcription NLP was not chosen: it makes even the joint cost
+nonconvex (the times multiply the knot states). On the uniform grid the via times enter only
+the via rows, through the cubic at s_v, which is C² in s_v across knots: the hand cost's
+Newton method (:mod:`planner.trajopt.hand_newton`) takes them as variables of its KKT system,
+one run instead of a search.
 """
 
 from __future__ import annotations
