@@ -364,8 +364,6 @@ class _Problem:
     def __init__(self, arm, spline: Spline, q0, q_end, vias, target, weight: float, functions: dict):
         self.arm, self.spline, self.q0, self.q_end = arm, spline, q0, q_end
         self.vias, self.target, self.w = vias, target, weight
-        self.point = _Buffered(functions["point"])
-        self.point_jacobian = _Buffered(functions["point_jacobian"])
         self.cost_map, self.jac_map, self.hess_map = (_Buffered(fn) for fn in functions["maps"])
         n, h = spline.layout.n, spline.layout.h
         self.n, self.h = n, h
@@ -379,6 +377,14 @@ class _Problem:
         if target is not None:
             self.rows.append(("position", np.asarray(target, dtype=float), None))
         self.size = sum(3 if kind == "position" else n for kind, _, _ in self.rows)
+        self.orders = [self.order(kind) for kind, _, _ in self.rows]
+        self.offsets = np.cumsum([0] + [3 if kind == "position" else n for kind, _, _ in self.rows])
+        self.position_rows = [r for r, (kind, _, _) in enumerate(self.rows) if kind == "position"]
+        self.eye = np.eye(n)
+        M = len(self.position_rows)
+        if M:  # the hand rows' FK functions mapped over them: one call each
+            self.point = _Buffered(functions["point"].map(M))
+            self.point_jacobian = _Buffered(functions["point_jacobian"].map(M))
 
     def cost(self, C: np.ndarray) -> float:
         """Return f(C), normalized."""
@@ -420,58 +426,61 @@ class _Problem:
         Returns (g (m,), [_Rows per row group], (H_cs, H_ss)). With ``jacobian``, each row
         group's Jacobian in c and ∂g/∂s_v (for the ``free`` times, (m,) bool); with ``lam``
         (m,) also the curvature of λᵀg: added into ``blocks`` (interval Hessian blocks
-        (N, 4, n, 4, n) in C), and H_cs (P n, m_s), H_ss (m_s, m_s) of the free times.
+        (N, 4, n, 4, n) in C), and H_cs (P n, m_s), H_ss (m_s, m_s) of the free times. The
+        hand positions of every position row in one call of the mapped FK functions.
         """
-        sp = self.spline
+        sp, n = self.spline, self.n
         out: list[_Rows] = []
-        values = []
         free_index = {} if free is None else {int(i): j for j, i in enumerate(np.nonzero(free)[0])}
         m_s = len(free_index)
-        H_cs, H_ss = np.zeros((sp.P * self.n, m_s)), np.zeros((m_s, m_s))
-        offset = 0
-        for kind, value, i in self.rows:
-            si = 1.0 if i is None else float(s[i])
-            order = self.order(kind)
-            k, b = sp.basis(si, order)
-            window = C[k : k + 4]
-            q = b @ window
+        H_cs, H_ss = np.zeros((sp.P * n, m_s)), np.zeros((m_s, m_s))
+        points = []  # per row group: (k, b, window, q)
+        for (_, _, i), order in zip(self.rows, self.orders, strict=True):
+            k, b = sp.basis(1.0 if i is None else float(s[i]), order)
+            points.append((k, b, C[k : k + 4], b @ C[k : k + 4]))
+        hand = [points[r][3] for r in self.position_rows]
+        M = len(hand)
+        P_all, J_all, H_all = np.zeros(0), np.zeros(0), None
+        if M and lam is not None:
+            ell = np.column_stack([lam[self.offsets[r] : self.offsets[r] + 3] for r in self.position_rows])
+            P_all, J_all, H_all = self.point(np.column_stack(hand), ell)
+        elif M:
+            P_all, J_all = self.point_jacobian(np.column_stack(hand))
+        values = []
+        for r, ((kind, value, i), order, (k, b, window, q)) in enumerate(
+            zip(self.rows, self.orders, points, strict=True)
+        ):
             Hp = None
-            if kind != "position":
-                g, D = q - value, np.eye(self.n)
-            elif lam is not None:
-                p, D, Hp = self.point(q, lam[offset : offset + 3])
-                D, Hp = D.reshape(self.n, 3).T, Hp.reshape(self.n, self.n)
-                g = p - value
-            elif jacobian:
-                p, D = self.point_jacobian(q)
-                D = D.reshape(self.n, 3).T
-                g = p - value
+            if kind == "position":
+                m = self.position_rows.index(r)
+                g = P_all[3 * m : 3 * m + 3] - value
+                D = J_all[3 * n * m : 3 * n * (m + 1)].reshape(n, 3).T
+                if H_all is not None:
+                    Hp = H_all[n * n * m : n * n * (m + 1)].reshape(n, n)
             else:
-                g = self.arm.position(q) - value
+                g, D = q - value, self.eye
             values.append(g)
-            r = g.size
-            offset += r
             if not jacobian and lam is None:
                 continue
             jac_window = D[:, None, :] * b[None, :, None]
             A = sp.gather(jac_window, k)
-            ds = np.zeros(r)
+            ds = np.zeros(g.size)
             j = free_index.get(i) if i is not None else None
             if j is not None:
-                _, b1 = sp.basis(si, order + 1)
-                ds = D @ (b1 @ window)
-            if j is not None and lam is not None:
-                _, b2 = sp.basis(si, order + 2)
-                q1, q2 = b1 @ window, b2 @ window
-                ell = lam[offset - r : offset]
-                # ∂²(λᵀg)/∂s² and ∂²(λᵀg)/∂s∂C: the chain rule through q(s), q'(s), q''(s)
-                curv = ell @ D @ q2
-                cross = np.outer(b1, D.T @ ell)  # (4, n)
-                if Hp is not None:
-                    curv += q1 @ Hp @ q1
-                    cross += np.outer(b, Hp @ q1)
-                H_ss[j, j] += curv
-                H_cs[:, j] += sp.gather(cross.reshape(1, 4, self.n), k).ravel()
+                si = float(s[i])
+                b1, b2 = sp.basis(si, order + 1)[1], sp.basis(si, order + 2)[1]
+                q1 = b1 @ window
+                ds = D @ q1
+                if lam is not None:
+                    ell_r = lam[self.offsets[r] : self.offsets[r] + g.size]
+                    # ∂²(λᵀg)/∂s² and ∂²(λᵀg)/∂s∂C: the chain rule through q(s), q'(s), q''(s)
+                    curv = ell_r @ D @ (b2 @ window)
+                    cross = np.outer(b1, D.T @ ell_r)  # (4, n)
+                    if Hp is not None:
+                        curv += q1 @ Hp @ q1
+                        cross += np.outer(b, Hp @ q1)
+                    H_ss[j, j] += curv
+                    H_cs[:, j] += sp.gather(cross.reshape(1, 4, n), k).ravel()
             if Hp is not None and blocks is not None:
                 blocks[k] += np.einsum("a,ij,b->aibj", b, Hp, b)
             out.append(_Rows(g, A, ds, k, jac_window))
