@@ -80,6 +80,9 @@ FINAL_STEP = 1e-6
 KKT_TOL = 1e-7
 #: [m, rad] The rows' residual at which Newton's run may stop (IPOPT's whole NLP: ~1e-12).
 ROW_TOL = 1e-11
+#: [rad] After a full step this short, the next step reuses the last Hessian (its factor):
+#: the benchmark's runs end with steps of ~1e-4 and ~1e-6, each a Hessian less.
+REUSE_STEP = 1e-3
 #: Newton steps before the run is declined (the benchmark's cases take 6–8).
 MAX_ITER = 20
 #: Steps with the shifted Hessian H + δI (no ρ made H + ρAᵀA positive definite) before the
@@ -586,6 +589,8 @@ def newton(
     lam: np.ndarray | None = None
     rho, last = 0.0, np.inf  # last: the size of the last step when it was a full Newton step
     shifted = 0  # steps taken with H + δI
+    hessian = None  # the last (factor, H_cs, H_ss) of an unshifted Hessian
+    shift = 0.0
     for iteration in range(MAX_ITER + 1):
         f, grad_C, Y = pb.gradient(C)
         grad = (spline.E.T @ grad_C).ravel()
@@ -611,15 +616,23 @@ def newton(
                 }
         if iteration == MAX_ITER:
             return None
-        blocks = pb.hessian_blocks(Y)
-        g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, blocks=blocks, free=free)
+        if last <= REUSE_STEP and hessian is not None:
+            # the last Hessian again (a chord step): after a full step this short it changed by
+            # O(step), so the step still contracts the error by O(step); the rows are new
+            g, rows, _ = pb.evaluate_rows(C, s, jacobian=True, free=free)
+            factor, H_cs, H_ss = hessian
+        else:
+            blocks = pb.hessian_blocks(Y)
+            g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, blocks=blocks, free=free)
+            try:
+                factor, rho, shift = _factor(spline, blocks, rows, rho)
+            except LinAlgError:
+                return None
+            A, A_s = np.vstack([r.A for r in rows]), _time_columns(rows, free_idx, pb)
+            if rho > 0:  # the penalty ρ‖g‖²/2 on the time rows too
+                H_cs, H_ss = H_cs + rho * A.T @ A_s, H_ss + rho * A_s.T @ A_s
+            hessian = (factor, H_cs, H_ss) if shift == 0.0 else None
         A, A_s = np.vstack([r.A for r in rows]), _time_columns(rows, free_idx, pb)
-        try:
-            factor, rho, shift = _factor(spline, blocks, rows, rho)
-        except LinAlgError:
-            return None
-        if rho > 0:  # the penalty ρ‖g‖²/2 on the time rows too
-            H_cs, H_ss = H_cs + rho * A.T @ A_s, H_ss + rho * A_s.T @ A_s
         kkt = _Kkt(factor, A, A_s, H_cs, H_ss)
         d_c, d_s, lam_new = kkt.step(grad, np.zeros(m_s), g)
         lam = lam_new - rho * g  # the multipliers of the unpenalized system
