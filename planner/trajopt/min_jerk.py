@@ -537,10 +537,12 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
         # (its solves are cheap; the reduced search from the spread times took longer)
         guess = _joint_guess(pb, q_last, configurations) if free.any() or not hand else None
         s0 = s0 if guess is None else guess[1]
-        prior: dict = {}  # the record of the joint-cost solve Newton starts from
         if configurations is not None and hand:
             start = np.column_stack([*configurations, q_last])
-            for free_joint in (free & ~by_newton, free) if by_newton and free.any() else (free,):
+            # with free times, Newton's start is the reduced optimum at fixed times; should
+            # Newton decline, the whole NLP starts from the one at free times (as without it)
+            for free_joint in (np.zeros_like(free), free) if by_newton and free.any() else (free,):
+                reduced = None
                 with contextlib.suppress(_NotReduced, PlannerError):  # then the whole NLP
                     joint = replace(pb, cost="joint")
                     reduced = _solve_reduced(joint, kind, end, start, s0, free_joint, info)
@@ -548,12 +550,11 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
                     if pb.cost == "joint":
                         return reduced
                     guess = reduced[0], reduced[4]  # the hand cost starts from the joint-cost optimum
-                    prior = reduced[2]
-                if by_newton and guess is not None:
-                    found = _solve_newton(pb, kind, end, guess, free, bounds_, vel, info, prior=prior)
+                if by_newton and reduced is not None:
+                    found = _solve_newton(pb, kind, end, guess, free, bounds_, vel, info, prior=reduced[2])
                     if found is not None:
                         return found
-                    by_newton = False  # the whole NLP, from the joint-cost optimum at free times
+                by_newton = False
             if guess is None:
                 guess = _joint_guess(pb, q_last, configurations)
         elif by_newton and guess is not None:
