@@ -99,9 +99,11 @@ typedef struct {
                         calls (the buffer is the caller's), a starting point only */
     int near;        /* this call's q is within WARM_STEP of the last: start from its minimizers */
     double *jstamp;  /* S: 1 when the sphere's point Jacobian is in Jc (jacobian_row's layout) */
-    double *run;     /* (8 + 5 + most) × (E + 2) + 10 S: a body's objects side by side (world_run): planes a, g (3),
-                        least, argmin, hits, which; the body's spheres, each coordinate twice; E + 2 Best;
-                        the bounds (the most spheres of a body × (E + 2)) */
+    double *run;     /* (8 + 5 + most) × (E + 2) + 10 S + 8: a body's objects side by side (world_run):
+                        margins, which (E + 2 each), then in single precision (E + 4 each) planes a, g (3),
+                        least, argmin, threshold, and the hits (int); the body's spheres, each coordinate
+                        four times (float); E + 2 Best; the bounds (float, the most spheres of a body ×
+                        (E + 3)) */
     double *rows;    /* 6 × (E + 2): a run's Jacobian rows, the points and normals (world_run) */
     double *screw;   /* 18 n: the joints' screws in the base frame (screws), then each component twice */
     int n;           /* the joints */
@@ -120,7 +122,7 @@ int cd_work_size(const Model *m)
     int n = m->n, S = m->n_spheres, K = m->n_solids, C = m->n_clouds;
     int U = m->n_supports, most = cd_most(m);
     return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C +
-           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 18 * n;
+           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 8 + 18 * n;
 }
 
 static Work layout(const Model *m, double *buf)
@@ -148,7 +150,7 @@ static Work layout(const Model *m, double *buf)
     w.near = 0;
     w.jstamp = w.warm + m->n_exact + n + 1;
     w.run = w.jstamp + S;
-    w.rows = w.run + (8 + 5) * (m->n_exact + 2) + 10 * S + cd_most(m) * (m->n_exact + 2);
+    w.rows = w.run + (8 + 5) * (m->n_exact + 2) + 10 * S + 8 + cd_most(m) * (m->n_exact + 2);
     w.screw = w.rows + 6 * (m->n_exact + 2);
     w.n = n;
     return w;
@@ -1037,39 +1039,41 @@ static inline void finish(const Model *m, Work *w, const Call *c, int r, int e, 
 }
 
 /* Supporting-plane bounds of one body's spheres (c_i, r_i), i < na, against K objects side by
-   side: b_ki = a_k + g_k·c_i − r_i, stored at bound[i K + k], with per object the least bound
-   least[k] and the first sphere attaining it arg[k]. The spheres come as sp[10 i …] = (x, x,
-   y, y, z, z, r, r, i, i); the objects two at a time in SSE2 registers where the compiler has
-   them (x86-64 always does; the plain loop is the same arithmetic). K is even. */
-static __attribute__((noinline)) void plane_bounds(int na, int K, const double *restrict sp, const double *restrict a,
-                                                   const double *restrict gx, const double *restrict gy,
-                                                   const double *restrict gz, double *restrict bound,
-                                                   double *restrict least, double *restrict arg)
+   side, in single precision: b_ki = a_k + g_k·c_i − r_i, stored at bound[i K + k], with per
+   object the least bound least[k] and the first sphere attaining it arg[k]. The spheres come as
+   sp[20 i …] = (x ×4, y ×4, z ×4, r ×4, i ×4); the objects four at a time in SSE2 registers where
+   the compiler has them (x86-64 always does; the plain loop is the same arithmetic). K is a
+   multiple of 4. The bounds only choose which rows are evaluated in double precision (world_run
+   allows for their rounding: plane_margin). */
+static __attribute__((noinline)) void plane_bounds(int na, int K, const float *restrict sp, const float *restrict a,
+                                                   const float *restrict gx, const float *restrict gy,
+                                                   const float *restrict gz, float *restrict bound,
+                                                   float *restrict least, float *restrict arg)
 {
 #ifdef __SSE2__
-    for (int k = 0; k < K; k += 2) {
-        __m128d A = _mm_loadu_pd(a + k), X = _mm_loadu_pd(gx + k), Y = _mm_loadu_pd(gy + k);
-        __m128d Z = _mm_loadu_pd(gz + k), lo = _mm_set1_pd(INFINITY), at = _mm_setzero_pd();
+    for (int k = 0; k < K; k += 4) {
+        __m128 A = _mm_loadu_ps(a + k), X = _mm_loadu_ps(gx + k), Y = _mm_loadu_ps(gy + k);
+        __m128 Z = _mm_loadu_ps(gz + k), lo = _mm_set1_ps(INFINITY), at = _mm_setzero_ps();
         for (int i = 0; i < na; i++) {
-            const double *t = sp + 10 * i;
-            __m128d v = _mm_add_pd(_mm_add_pd(A, _mm_mul_pd(X, _mm_loadu_pd(t))), _mm_mul_pd(Y, _mm_loadu_pd(t + 2)));
-            v = _mm_sub_pd(_mm_add_pd(v, _mm_mul_pd(Z, _mm_loadu_pd(t + 4))), _mm_loadu_pd(t + 6));
-            __m128d less = _mm_cmplt_pd(v, lo);
-            _mm_storeu_pd(bound + (long)i * K + k, v);
-            at = _mm_or_pd(_mm_and_pd(less, _mm_loadu_pd(t + 8)), _mm_andnot_pd(less, at));
-            lo = _mm_min_pd(v, lo);
+            const float *t = sp + 20 * i;
+            __m128 v = _mm_add_ps(_mm_add_ps(A, _mm_mul_ps(X, _mm_loadu_ps(t))), _mm_mul_ps(Y, _mm_loadu_ps(t + 4)));
+            v = _mm_sub_ps(_mm_add_ps(v, _mm_mul_ps(Z, _mm_loadu_ps(t + 8))), _mm_loadu_ps(t + 12));
+            __m128 less = _mm_cmplt_ps(v, lo);
+            _mm_storeu_ps(bound + (long)i * K + k, v);
+            at = _mm_or_ps(_mm_and_ps(less, _mm_loadu_ps(t + 16)), _mm_andnot_ps(less, at));
+            lo = _mm_min_ps(v, lo);
         }
-        _mm_storeu_pd(least + k, lo);
-        _mm_storeu_pd(arg + k, at);
+        _mm_storeu_ps(least + k, lo);
+        _mm_storeu_ps(arg + k, at);
     }
 #else
     for (int k = 0; k < K; k++) {
-        double lo = INFINITY, at = 0.0;
+        float lo = INFINITY, at = 0.0f;
         for (int i = 0; i < na; i++) {
-            const double *t = sp + 10 * i;
-            double v = a[k] + gx[k] * t[0] + gy[k] * t[2] + gz[k] * t[4] - t[6];
+            const float *t = sp + 20 * i;
+            float v = a[k] + gx[k] * t[0] + gy[k] * t[4] + gz[k] * t[8] - t[12];
             bound[(long)i * K + k] = v;
-            at = v < lo ? t[8] : at;
+            at = v < lo ? t[16] : at;
             lo = v < lo ? v : lo;
         }
         least[k] = lo;
@@ -1078,58 +1082,91 @@ static __attribute__((noinline)) void plane_bounds(int na, int K, const double *
 #endif
 }
 
-/* hit[k] = how many of the bounds bound[i K + k], i < na, are ≤ thr[k] (K even). */
-static __attribute__((noinline)) void bound_hits(int na, int K, const double *restrict bound,
-                                                 const double *restrict thr, double *restrict hit)
+/* hit[k] = how many of the bounds bound[i K + k], i < na, are ≤ thr[k] (K a multiple of 4). */
+static __attribute__((noinline)) void bound_hits(int na, int K, const float *restrict bound, const float *restrict thr,
+                                                 int *restrict hit)
 {
 #ifdef __SSE2__
-    for (int k = 0; k < K; k += 2) {
-        __m128d t = _mm_loadu_pd(thr + k);
+    for (int k = 0; k < K; k += 4) {
+        __m128 t = _mm_loadu_ps(thr + k);
         __m128i count = _mm_setzero_si128(); /* a lane's mask is −1 where the bound is ≤ thr */
         for (int i = 0; i < na; i++)
-            count = _mm_sub_epi64(count, _mm_castpd_si128(_mm_cmple_pd(_mm_loadu_pd(bound + (long)i * K + k), t)));
-        long long c[2];
-        _mm_storeu_si128((__m128i *)c, count);
-        hit[k] = (double)c[0];
-        hit[k + 1] = (double)c[1];
+            count = _mm_sub_epi32(count, _mm_castps_si128(_mm_cmple_ps(_mm_loadu_ps(bound + (long)i * K + k), t)));
+        _mm_storeu_si128((__m128i *)(hit + k), count);
     }
 #else
     for (int k = 0; k < K; k++) {
-        hit[k] = 0.0;
+        hit[k] = 0;
         for (int i = 0; i < na; i++)
             hit[k] += bound[(long)i * K + k] <= thr[k];
     }
 #endif
 }
 
+/* The least float ≥ x (x in double; ±inf as they are). */
+static inline float up32(double x)
+{
+    float f = (float)x;
+    return (double)f < x ? nextafterf(f, INFINITY) : f;
+}
+
+/* How far a bound of plane_bounds can be below or above the one in real arithmetic from the same
+   doubles: each single-precision bound a + g_x x + g_y y + g_z z − r rounds seven times (the four
+   conversions of its operands a, g, c to float are exact for none of them, then three products
+   and four sums: at most 7 rounding steps on any term), so with u = 2⁻²⁴ it is within
+   γ₇ Σ|terms| ≤ 7u/(1 − 7u) (|a| + ‖g‖₁ max_i ‖c_i‖_∞ + max_i r_i) of the real value, and
+   7u/(1 − 7u) < 4.2e-7 < 2⁻²⁰. Σ|terms| bounds each term's magnitude over the body's spheres
+   (cmax = max_i ‖c_i‖_∞, rmax = max_i r_i). */
+static inline double plane_margin(double a, const double *g, double cmax, double rmax)
+{
+    return 0x1p-20 * (fabs(a) + (fabs(g[0]) + fabs(g[1]) + fabs(g[2])) * cmax + rmax);
+}
+
 /* The world pairs e0 … e0 + K − 1 (rows r0 … of the call) of one body (spheres a0 … a1 − 1, the
    ball (C, radius) holding them) against objects of one solid each, side by side. φ_k is convex
    and g_k a (sub)gradient of it at C, so φ_k(c_i) − r_i ≥ φ_k(C) + g_k·(c_i − C) − r_i (the
    supporting plane of world_minimum). Per object: φ_k and g_k at C; an object whose ball bound
-   φ_k(C) − radius is ≥ far is clipped; the others' planes bound every sphere (plane_bounds); the
-   sphere of least bound is evaluated; then the other spheres whose bound is not above the least
-   distance so far (bound_hits counts them: usually none). */
+   φ_k(C) − radius is ≥ far is clipped; the others' planes bound every sphere (plane_bounds, in
+   single precision: a bound counts as its value less plane_margin); the sphere of least bound is
+   evaluated; then the other spheres whose bound is not above the least distance so far
+   (bound_hits counts them: usually none). */
 static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, int K, int rows, const double *C,
                       double radius)
 {
     const int *B = m->exact_block + 5 * e0;
     int S = m->n_spheres, E = m->n_exact + 2, a0 = B[1], na = B[2] - B[1], live = 0;
     const double *cx = w->c + a0, *cy = w->c + S + a0, *cz = w->c + 2 * S + a0, *rad = m->sphere_radius + a0;
-    double far = c->far, *a = w->run, *gx = a + E, *gy = gx + E, *gz = gy + E;
-    double *least = gz + E, *arg = least + E, *hit = arg + E, *which = hit + E, *sp = which + E;
-    Best *best = (Best *)(sp + 10 * S); /* each live object's minimizer so far */
-    double *bound = (double *)(best + E); /* na × (live, padded) */
+    int F = E + 2; /* ≥ the objects padded to a multiple of 4 */
+    double far = c->far, *margin = w->run, *which = margin + E;
+    float *a = (float *)(which + E), *gx = a + F, *gy = gx + F, *gz = gy + F, *least = gz + F, *arg = least + F;
+    float *thr = arg + F, *sp = thr + 2 * F; /* 20 floats per sphere, after the hits */
+    int *hit = (int *)(thr + F);
+    Best *best = (Best *)(sp + 20 * S); /* each live object's minimizer so far */
+    float *bound = (float *)(best + E);           /* na × (live, padded) */
     double *jx = w->rows, *jy = jx + E, *jz = jy + E, *nx = jz + E, *ny = nx + E, *nz = ny + E;
     for (int k = 0; k < K + 1; k++)
         jx[k] = jy[k] = jz[k] = nx[k] = ny[k] = nz[k] = 0.0;
     for (int i = 0; i < na; i++) {
-        double *t = sp + 10 * i;
-        t[0] = t[1] = cx[i];
-        t[2] = t[3] = cy[i];
-        t[4] = t[5] = cz[i];
-        t[6] = t[7] = rad[i];
-        t[8] = t[9] = (double)i;
+        float *t = sp + 20 * i;
+#ifdef __SSE2__
+        _mm_storeu_ps(t, _mm_set1_ps((float)cx[i]));
+        _mm_storeu_ps(t + 4, _mm_set1_ps((float)cy[i]));
+        _mm_storeu_ps(t + 8, _mm_set1_ps((float)cz[i]));
+        _mm_storeu_ps(t + 12, _mm_set1_ps((float)rad[i]));
+        _mm_storeu_ps(t + 16, _mm_set1_ps((float)i));
+#else
+        for (int l = 0; l < 4; l++) {
+            t[l] = (float)cx[i];
+            t[4 + l] = (float)cy[i];
+            t[8 + l] = (float)cz[i];
+            t[12 + l] = (float)rad[i];
+            t[16 + l] = (float)i;
+        }
+#endif
     }
+    /* the ball holds the spheres: ‖c_i‖∞ ≤ ‖C‖∞ + radius and r_i ≤ radius (plane_margin) */
+    double cmax = fabs(C[0]) > fabs(C[1]) ? fabs(C[0]) : fabs(C[1]);
+    cmax = (fabs(C[2]) > cmax ? fabs(C[2]) : cmax) + radius;
     for (int k = 0; k < K; k++) {
         int solid = m->exact_block[5 * (e0 + k) + 3];
         const double *T = solid_frame(m, w, solid);
@@ -1142,35 +1179,40 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
             continue;
         }
         mat_vec(T, gl, g);
-        a[live] = phi - g[0] * C[0] - g[1] * C[1] - g[2] * C[2];
-        gx[live] = g[0];
-        gy[live] = g[1];
-        gz[live] = g[2];
+        double base = phi - g[0] * C[0] - g[1] * C[1] - g[2] * C[2];
+        a[live] = (float)base;
+        gx[live] = (float)g[0];
+        gy[live] = (float)g[1];
+        gz[live] = (float)g[2];
+        margin[live] = plane_margin(base, g, cmax, radius);
         which[live++] = (double)k;
     }
-    int even = live + (live & 1);
-    a[live] = INFINITY; /* the padding to an even count */
-    gx[live] = gy[live] = gz[live] = 0.0;
-    plane_bounds(na, even, sp, a, gx, gy, gz, bound, least, arg);
+    int padded = (live + 3) & ~3;
+    for (int l = live; l < padded; l++) { /* the padding to a multiple of 4 */
+        a[l] = INFINITY;
+        gx[l] = gy[l] = gz[l] = 0.0f;
+    }
+    plane_bounds(na, padded, sp, a, gx, gy, gz, bound, least, arg);
     for (int l = 0; l < live; l++) {
         int e = e0 + (int)which[l], first = (int)arg[l], solid = m->exact_block[5 * e + 3];
         Best *b = best + l;
         b->least = far;
         b->arg = -1;
         b->g[0] = b->g[1] = b->g[2] = 0.0;
-        if (least[l] < far + BOUND_SLACK) {
+        if ((double)least[l] - margin[l] < far + BOUND_SLACK) {
             double g[3], dist = world_row(m, w, a0 + first, solid, g);
             consider(b, dist, m->exact_proxy[e] + first, g);
         }
-        least[l] = b->least + BOUND_SLACK; /* the threshold: the least so far, or far */
+        thr[l] = up32(b->least + BOUND_SLACK + margin[l]); /* the threshold: the least so far, or far */
     }
-    least[live] = -INFINITY;
-    bound_hits(na, even, bound, least, hit);
+    for (int l = live; l < padded; l++)
+        thr[l] = -INFINITY;
+    bound_hits(na, padded, bound, thr, hit);
     for (int l = 0; l < live; l++) {
         int k = (int)which[l], e = e0 + k, first = (int)arg[l], solid = m->exact_block[5 * e + 3];
         Best *b = best + l;
-        for (int i = 0; hit[l] > 1.0 && i < na; i++) /* besides the first, a sphere whose bound is ≤ d* */
-            if (i != first && bound[(long)i * even + l] <= b->least + BOUND_SLACK) {
+        for (int i = 0; hit[l] > 1 && i < na; i++) /* besides the first, a sphere whose bound is ≤ d* */
+            if (i != first && (double)bound[(long)i * padded + l] - margin[l] <= b->least + BOUND_SLACK) {
                 double h[3], d = world_row(m, w, a0 + i, solid, h);
                 consider(b, d, m->exact_proxy[e] + i, h);
             }
