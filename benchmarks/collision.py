@@ -6,8 +6,10 @@ For the first scene of each of the 7 scenarios (tests/data/mbm), the same seeded
 configurations go through every method, in the same run:
 
 * ours: ``signed_distances`` (d and J of every exact pair, unclipped, the default; and with
-  ``far=0.3``), with the arm's own proxy and with the 59 spheres of panda_spherized.urdf (the
-  sphere count a tight proxy has), ``proxy_distances`` (d and J of every proxy pair),
+  ``far=0.3``), with the arm's own proxy (fitted to the meshes) and with the proxy
+  ``from_urdf(..., spheres=panda_spherized.urdf)`` builds (the 59 given spheres checked, grown and
+  completed until they contain the meshes: conservative too), ``proxy_distances`` (d and J of
+  every proxy pair),
   ``in_collision``, ``in_collision_batch`` (configurations per second), ``clearance`` and
   ``pair_lower_bounds``;
 * Pinocchio + coal on the same exact pairs: ``computeDistances`` with the meshes as BVHs and with
@@ -27,10 +29,8 @@ mesh ``computeCollisions`` on every configuration.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import time
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import coal
@@ -39,32 +39,20 @@ import pinocchio as pin
 
 import planner as pl
 from planner._silence import silenced
-from planner.collision import CollisionModel, Scene, SphereProxy
+from planner.collision import CollisionModel, Scene
 
 MBM = Path(__file__).resolve().parent.parent / "tests" / "data" / "mbm" / "panda"
 
 
 def panda(proxy: str):
-    arm = pl.robots.from_urdf(MBM / "panda.urdf", tip="panda_hand", srdf=MBM / "panda.srdf")
-    if proxy == "own":
-        return arm
-    model = arm.model
-    names = [b.name for b in arm.geometry.bodies]
-    body, centres, radii = [], [], []
-    for link in ET.parse(MBM / "panda_spherized.urdf").getroot().findall("link"):
-        if link.get("name") not in names:
-            continue
-        frame = model.frames[model.getFrameId(link.get("name"))].placement.homogeneous
-        for col in link.findall("collision"):
-            sphere = col.find("geometry/sphere")
-            if sphere is not None:
-                xyz = np.array([float(v) for v in col.find("origin").get("xyz").split()])
-                body.append(names.index(link.get("name")))
-                centres.append(frame[:3, :3] @ xyz + frame[:3, 3])
-                radii.append(float(sphere.get("radius")))
-    proxy_ = SphereProxy(np.array(body), np.array(centres), np.array(radii), np.zeros(len(radii)), "spheres")
-    geometry = dataclasses.replace(arm.geometry, proxy=proxy_)
-    return pl.robots.Arm(arm.model, arm.tip, name=arm.name, geometry=geometry)
+    """The MBM Panda with its own fitted proxy (``own``) or the proxy built from panda_spherized.urdf.
+
+    ``given``: ``from_urdf(..., spheres=panda_spherized.urdf)``, the 59 given spheres checked
+    against the meshes, grown where the meshes stick out by at most SEED_GAP and completed by
+    fitted spheres where by more, then proved to contain them (conservative, like ``own``).
+    """
+    spheres = MBM / "panda_spherized.urdf" if proxy == "given" else None
+    return pl.robots.from_urdf(MBM / "panda.urdf", tip="panda_hand", srdf=MBM / "panda.srdf", spheres=spheres)
 
 
 def _bvh(shape):
@@ -196,21 +184,25 @@ def pink_fn(model, data, g, gd):
 def bench(scenario: str, configs: int, batch: int, seed: int) -> dict:
     sc = Scene.from_moveit(MBM / "problems" / scenario / "scene0001.yaml")
     cm = CollisionModel(panda("own"), sc)
-    cs = CollisionModel(panda("spherized"), sc)
+    cs = CollisionModel(panda("given"), sc)
     rng = np.random.default_rng(seed)
     Q = rng.uniform(cm.arm.lower, cm.arm.upper, size=(configs, 7))
     QB = rng.uniform(cm.arm.lower, cm.arm.upper, size=(batch, 7))
     row = {"scenario": scenario, "objects": len(sc.objects), "exact pairs": len(cm.pairs)}
     row["spheres"] = f"{len(cm.arm.geometry.proxy)} ({cm.arm.geometry.proxy.source})"
-    row["P own"], row["P 59"] = len(cm.proxy_pairs), len(cs.proxy_pairs)
+    row["P own"], row["P given"] = len(cm.proxy_pairs), len(cs.proxy_pairs)
+    grown = 1e3 * cs.arm.geometry.proxy.inflation
+    row["given spheres"] = len(grown)
+    row["given inflation"] = f"median {np.median(grown):.2f} mm, at most {np.max(grown):.2f} mm"
+
     for m in (cm, cs):  # warm up (first calls load libraries)
         m.signed_distances(Q[0])
         m.proxy_distances(Q[0])
         m.in_collision(Q[0])
     row["sd own"] = median_us(cm.signed_distances, Q, "sd own")
-    row["sd 59"] = median_us(cs.signed_distances, Q, "sd 59")
+    row["sd given"] = median_us(cs.signed_distances, Q, "sd given")
     row["far own"] = median_us(lambda q: cm.signed_distances(q, far=0.3), Q, "far own")
-    row["far 59"] = median_us(lambda q: cs.signed_distances(q, far=0.3), Q, "far 59")
+    row["far given"] = median_us(lambda q: cs.signed_distances(q, far=0.3), Q, "far given")
     ends = rng.uniform(cm.arm.lower, cm.arm.upper, size=(11, 7))  # a motion: 10 segments, 100 steps each
     motion = np.vstack(
         [
@@ -220,7 +212,7 @@ def bench(scenario: str, configs: int, batch: int, seed: int) -> dict:
     )
     row["motion own"] = median_us(cm.signed_distances, motion, "motion own")
     row["pd own"] = median_us(cm.proxy_distances, Q, "pd own")
-    row["pd 59"] = median_us(cs.proxy_distances, Q, "pd 59")
+    row["pd given"] = median_us(cs.proxy_distances, Q, "pd given")
     row["clipped"] = float(np.mean([np.mean(cm.signed_distances(q, far=0.3)[0] >= 0.3) for q in Q[:200]]))
     row["in_collision"] = median_us(cm.in_collision, Q, "in_collision")
     w0, c0 = time.perf_counter(), time.thread_time()
@@ -274,23 +266,28 @@ def main() -> None:
         "on this shared machine the wall clock also counts the time other jobs held the core; its medians "
         "are given below the tables); `batch` is configurations per second of `in_collision_batch` "
         "(CPU time). "
-        f"The arm's own proxy: {rows[0]['spheres']} spheres; `59`: the spheres of panda_spherized.urdf "
-        "(not conservative: timings only). The slow peers (mesh `computeDistances`, pyroboplan, pink) "
+        f"The arm's own proxy: {rows[0]['spheres']} spheres; `given`: {rows[0]['given spheres']} spheres, "
+        "the proxy `from_urdf(..., spheres=panda_spherized.urdf)` builds: the 59 spheres of "
+        "panda_spherized.urdf, checked against the meshes, grown where they stick out by at most "
+        "2 mm and completed by fitted spheres where by more, proved to contain the meshes "
+        f"(radii grown by {rows[0]['given inflation']}; the protrusion beyond the meshes is in "
+        "benchmarks/proxy.md). Both proxies are conservative. The slow peers (mesh `computeDistances`, "
+        "pyroboplan, pink) "
         f"ran on the first {max(50, args.configs // 10)} configurations.",
         "",
-        "| scenario | objects | exact pairs | proxy pairs (own / 59) | signed_distances own "
-        "| signed_distances 59 | along a motion own | far=0.3 own | far=0.3 59 | clipped "
+        "| scenario | objects | exact pairs | proxy pairs (own / given) | signed_distances own "
+        "| signed_distances given | along a motion own | far=0.3 own | far=0.3 given | clipped "
         "| proxy_distances own "
-        "| proxy_distances 59 | in_collision | batch [1/s] | clearance | pair_lower_bounds "
+        "| proxy_distances given | in_collision | batch [1/s] | clearance | pair_lower_bounds "
         "| in collision | agrees with coal |",
         "| --- " + "| ---: " * 17 + "|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['scenario']} | {r['objects']} | {r['exact pairs']} | {r['P own']} / {r['P 59']} | "
-            f"{r['sd own']:.1f} | {r['sd 59']:.1f} | {r['motion own']:.1f} | "
-            f"{r['far own']:.1f} | {r['far 59']:.1f} | "
-            f"{100 * r['clipped']:.0f} % | {r['pd own']:.1f} | {r['pd 59']:.1f} | "
+            f"| {r['scenario']} | {r['objects']} | {r['exact pairs']} | {r['P own']} / {r['P given']} | "
+            f"{r['sd own']:.1f} | {r['sd given']:.1f} | {r['motion own']:.1f} | "
+            f"{r['far own']:.1f} | {r['far given']:.1f} | "
+            f"{100 * r['clipped']:.0f} % | {r['pd own']:.1f} | {r['pd given']:.1f} | "
             f"{r['in_collision']:.1f} | {r['batch /s']:,.0f} | "
             f"{r['clearance']:.0f} | {r['lower bounds']:.0f} | {100 * r['in collision']:.0f} % | "
             f"{r['agree']} |"
@@ -317,30 +314,31 @@ def main() -> None:
         lines.append(f"| {r['scenario']} | " + " | ".join(cells) + " |")
     keys = (
         "sd own",
-        "sd 59",
+        "sd given",
         "motion own",
         "far own",
-        "far 59",
+        "far given",
         "pd own",
-        "pd 59",
+        "pd given",
         "in_collision",
         "batch /s",
     )
     med = {k: float(np.median([r[k] for r in rows])) for k in keys}
-    worst = {k: float(np.max([r[k] for r in rows])) for k in ("sd own", "motion own", "far own")}
+    worst = {k: float(np.max([r[k] for r in rows])) for k in ("sd own", "sd given", "motion own", "far own")}
     wall = {k: float(np.median(v)) for k, v in WALL.items()}
     lines += [
         "",
         f"Medians over the scenarios: signed_distances {med['sd own']:.1f} µs unclipped (own proxy; "
-        f"slowest scenario {worst['sd own']:.1f}; target ≤ 20), {med['sd 59']:.1f} µs (59 spheres), "
+        f"slowest scenario {worst['sd own']:.1f}), {med['sd given']:.1f} µs (given proxy; slowest "
+        f"{worst['sd given']:.1f}; target ≤ 20), "
         f"{med['motion own']:.1f} µs along a motion (own proxy; slowest {worst['motion own']:.1f}); "
         f"with far=0.3 {med['far own']:.1f} µs (own proxy; slowest {worst['far own']:.1f}), "
-        f"{med['far 59']:.1f} µs (59 spheres); proxy_distances {med['pd own']:.1f} µs (own proxy), "
-        f"{med['pd 59']:.1f} µs (59 spheres); in_collision {med['in_collision']:.1f} µs (target ≤ 100); "
+        f"{med['far given']:.1f} µs (given proxy); proxy_distances {med['pd own']:.1f} µs (own proxy), "
+        f"{med['pd given']:.1f} µs (given proxy); in_collision {med['in_collision']:.1f} µs (target ≤ 100); "
         f"batch {med['batch /s']:,.0f} configurations/s (target ≥ 50,000). Wall clock, same runs: "
-        f"signed_distances {wall['sd own']:.1f} µs, {wall['sd 59']:.1f} µs; far=0.3 "
-        f"{wall['far own']:.1f} µs, {wall['far 59']:.1f} µs; proxy_distances {wall['pd own']:.1f} µs, "
-        f"{wall['pd 59']:.1f} µs; in_collision {wall['in_collision']:.1f} µs, "
+        f"signed_distances {wall['sd own']:.1f} µs, {wall['sd given']:.1f} µs; far=0.3 "
+        f"{wall['far own']:.1f} µs, {wall['far given']:.1f} µs; proxy_distances {wall['pd own']:.1f} µs, "
+        f"{wall['pd given']:.1f} µs; in_collision {wall['in_collision']:.1f} µs, "
         f"{wall['batch /s']:,.0f} configurations/s. `clipped`: the share of exact pairs at the 0.3 m "
         "clip (200 configurations). `along a motion`: 1000 configurations on 10 straight segments "
         "between random configurations (steps of at most 0.06 rad: each call starts from the last "
