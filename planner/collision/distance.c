@@ -797,6 +797,53 @@ static inline double self_row(const Model *m, const Work *w, int s, int t, doubl
     return r - m->sphere_radius[s] - m->sphere_radius[t];
 }
 
+/* The projections p_i = u·c_i − r_i (lowest: α) or u·c_i + r_i (else: β) of spheres i < n (SoA x,
+   y, z, r; n ≥ 1) at out[i], and the first i attaining the least (lowest) or the greatest of
+   them; *top gets that value. Two spheres per SSE2 register where the compiler has them (lanes
+   of even and odd i; a tie between them goes to the smaller i), the plain loop otherwise: the
+   same operations in the same order, so p_i is as the scalar expression rounds it. */
+static int project(int n, const double *restrict x, const double *restrict y, const double *restrict z,
+                   const double *restrict r, const double *u, int lowest, double *restrict out, double *top)
+{
+    int i = 0, at = 0;
+    double ext = lowest ? INFINITY : -INFINITY;
+#ifdef __SSE2__
+    if (n >= 2) {
+        __m128d U0 = _mm_set1_pd(u[0]), U1 = _mm_set1_pd(u[1]), U2 = _mm_set1_pd(u[2]), E = _mm_set1_pd(ext);
+        __m128d idx = _mm_set_pd(1.0, 0.0), two = _mm_set1_pd(2.0), A = _mm_setzero_pd();
+        for (; i + 1 < n; i += 2) {
+            __m128d v = _mm_add_pd(_mm_mul_pd(U0, _mm_loadu_pd(x + i)), _mm_mul_pd(U1, _mm_loadu_pd(y + i)));
+            v = _mm_add_pd(v, _mm_mul_pd(U2, _mm_loadu_pd(z + i)));
+            v = lowest ? _mm_sub_pd(v, _mm_loadu_pd(r + i)) : _mm_add_pd(v, _mm_loadu_pd(r + i));
+            _mm_storeu_pd(out + i, v);
+            __m128d better = lowest ? _mm_cmplt_pd(v, E) : _mm_cmpgt_pd(v, E);
+            A = _mm_or_pd(_mm_and_pd(better, idx), _mm_andnot_pd(better, A));
+            E = lowest ? _mm_min_pd(v, E) : _mm_max_pd(v, E);
+            idx = _mm_add_pd(idx, two);
+        }
+        double e2[2], a2[2];
+        _mm_storeu_pd(e2, E);
+        _mm_storeu_pd(a2, A);
+        int second = lowest ? e2[1] < e2[0] : e2[1] > e2[0];
+        if (e2[1] == e2[0])
+            second = a2[1] < a2[0];
+        ext = e2[second];
+        at = (int)a2[second];
+    }
+#endif
+    for (; i < n; i++) {
+        double v = u[0] * x[i] + u[1] * y[i] + u[2] * z[i];
+        v = lowest ? v - r[i] : v + r[i];
+        out[i] = v;
+        if (lowest ? v < ext : v > ext) {
+            ext = v;
+            at = i;
+        }
+    }
+    *top = ext;
+    return at;
+}
+
 /* The least proxy distance of self pair e (spheres a0 … a1 − 1 against b0 … b1 − 1), clipped at
    far. For any unit u, ‖c_s − c_t‖ ≥ u·(c_s − c_t), so d_st ≥ α_s − β_t with α_s = u·c_s − r_s and
    β_t = u·c_t + r_t. The block is skipped when the balls (C_a, R_a), (C_b, R_b) holding the two
@@ -815,6 +862,7 @@ static void self_minimum(const Model *m, Work *w, int e, const double *Ca, const
     double dist = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
     if (a1 == a0 || count == 0 || dist - ball[3] - ball[7] >= far + BOUND_SLACK)
         return;
+    double bottom, top; /* the least α, the greatest β */
     int s0 = a0, t0 = 0, warm = w->near ? (int)w->warm[e] - 1 - row0 : -1; /* the last call's minimizer */
     int start = warm >= 0 && warm < (a1 - a0) * count;
     if (start) { /* its normal is the second pass's u */
@@ -836,40 +884,49 @@ static void self_minimum(const Model *m, Work *w, int e, const double *Ca, const
             u[0] = u[1] = 0.0;
             u[2] = 1.0;
         }
-        for (int s = a0; s < a1; s++)
-            alpha[s] = u[0] * cx[s] + u[1] * cy[s] + u[2] * cz[s] - rad[s];
-        for (int t = 0; t < count; t++)
-            beta[t] = u[0] * cx[b0 + t] + u[1] * cy[b0 + t] + u[2] * cz[b0 + t] + rad[b0 + t];
+        s0 = a0 + project(a1 - a0, cx + a0, cy + a0, cz + a0, rad + a0, u, 1, alpha + a0, &bottom);
+        t0 = project(count, cx + b0, cy + b0, cz + b0, rad + b0, u, 0, beta, &top);
         if (pass)
             break;
-        for (int s = a0 + 1; s < a1; s++)
-            s0 = alpha[s] < alpha[s0] ? s : s0;
-        for (int t = 1; t < count; t++)
-            t0 = beta[t] > beta[t0] ? t : t0;
         double g[3], d0 = self_row(m, w, s0, b0 + t0, g);
         consider(best, d0, row0 + (s0 - a0) * count + t0, g);
         u[0] = cx[s0] - cx[b0 + t0];
         u[1] = cy[s0] - cy[b0 + t0];
         u[2] = cz[s0] - cz[b0 + t0];
     }
-    double top = -INFINITY;
-    for (int t = 0; t < count; t++)
-        top = beta[t] > top ? beta[t] : top;
-    double *ds = w->g; /* a row's distances, computed whole (branch-free, vectorized) */
+    /* A row's candidates without square roots: the row's distance d = √v² − r_s − r_t is ≤ the
+       least so far (as self_row rounds it) only if v² ≤ τ|τ|, τ = least + r_s + r_t + BOUND_SLACK
+       (the slack exceeds the rounding of d and of τ² for lengths below 10⁶ m); self_row then
+       decides. Two columns per SSE2 register where the compiler has them (v² as self_row
+       rounds it), the plain loop for the rest. */
     const double *bx = cx + b0, *by = cy + b0, *bz = cz + b0, *rb = rad + b0;
     for (int s = a0; s < a1; s++) {
         if (alpha[s] - top > best->least + BOUND_SLACK)
             continue;
-        double sx = cx[s], sy = cy[s], sz = cz[s], rs = rad[s];
-        for (int t = 0; t < count; t++) { /* as self_block (the same rounding) */
-            double vx = sx - bx[t], vy = sy - by[t], vz = sz - bz[t];
-            ds[t] = sqrt(vx * vx + vy * vy + vz * vz) - rs - rb[t];
+        double sx = cx[s], sy = cy[s], sz = cz[s], reach = best->least + rad[s] + BOUND_SLACK;
+        int t = 0;
+#ifdef __SSE2__
+        __m128d SX = _mm_set1_pd(sx), SY = _mm_set1_pd(sy), SZ = _mm_set1_pd(sz), RE = _mm_set1_pd(reach);
+        __m128d ABS = _mm_castsi128_pd(_mm_set1_epi64x(0x7fffffffffffffffLL));
+        for (; t + 1 < count; t += 2) {
+            __m128d vx = _mm_sub_pd(SX, _mm_loadu_pd(bx + t)), vy = _mm_sub_pd(SY, _mm_loadu_pd(by + t));
+            __m128d vz = _mm_sub_pd(SZ, _mm_loadu_pd(bz + t)), tau = _mm_add_pd(RE, _mm_loadu_pd(rb + t));
+            __m128d v2 = _mm_add_pd(_mm_add_pd(_mm_mul_pd(vx, vx), _mm_mul_pd(vy, vy)), _mm_mul_pd(vz, vz));
+            int hit = _mm_movemask_pd(_mm_cmple_pd(v2, _mm_mul_pd(tau, _mm_and_pd(tau, ABS))));
+            for (int l = 0; l < 2; l++)
+                if (hit >> l & 1) {
+                    double g[3], d = self_row(m, w, s, b0 + t + l, g);
+                    consider(best, d, row0 + (s - a0) * count + t + l, g);
+                }
         }
-        for (int t = 0; t < count; t++)
-            if (ds[t] <= best->least) {
+#endif
+        for (; t < count; t++) {
+            double vx = sx - bx[t], vy = sy - by[t], vz = sz - bz[t], tau = reach + rb[t];
+            if (vx * vx + vy * vy + vz * vz <= tau * fabs(tau)) {
                 double g[3], d = self_row(m, w, s, b0 + t, g);
                 consider(best, d, row0 + (s - a0) * count + t, g);
             }
+        }
     }
 }
 
@@ -1103,11 +1160,11 @@ static __attribute__((noinline)) void bound_hits(int na, int K, const float *res
 #endif
 }
 
-/* The least float ≥ x (x in double; ±inf as they are). */
+/* A float ≥ x (x a double, not −inf): y = x + |x| 2⁻²² + 2⁻¹⁰⁰ rounds to the nearest float,
+   which is ≥ y − |y| 2⁻²⁴ > x (the double sum's own rounding is 2⁻⁵³ relative). */
 static inline float up32(double x)
 {
-    float f = (float)x;
-    return (double)f < x ? nextafterf(f, INFINITY) : f;
+    return (float)(x + fabs(x) * 0x1p-22 + 0x1p-100);
 }
 
 /* How far a bound of plane_bounds can be below or above the one in real arithmetic from the same

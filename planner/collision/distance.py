@@ -984,7 +984,8 @@ class Kernel:
         self._low = np.zeros(max(layout.n_exact, 1))
         self._count = np.zeros(1, dtype=np.int32)
         self._q = np.zeros(layout.n)
-        self._call = _Call(q=self._q.ctypes.data, far=np.inf, buf=self._work.ctypes.data)
+        self._far = np.inf
+        self._call = _Call(q=self._q.ctypes.data, far=self._far, buf=self._work.ctypes.data)
         self._call_ref = ctypes.byref(self._call)
         self._rows: tuple | None = None  # (row count, output buffers, the address of J's)
 
@@ -1047,12 +1048,13 @@ class Kernel:
             call.count, call.d, call.arg = m, bufs[0].ctypes.data, bufs[2].ctypes.data
         _, (d, J, arg), at_J = self._rows
         self._q[:] = q
-        call.far = far
+        if far != self._far:  # a ctypes field costs a conversion: set only when it changes
+            call.far = self._far = far
         call.idx = None if idx is None else idx.ctypes.data
         call.J = at_J if jacobian else None
         if self.lib.cd_signed_distances(self._ref, self._call_ref) < 0:
             return None
-        return d.copy(), (J.copy(order="F") if jacobian else None), (arg.astype(np.int64) if index else None)
+        return d.copy(), (J.copy(order="K") if jacobian else None), (arg.astype(np.int64) if index else None)
 
     def minima(self, q: np.ndarray, threshold: float = -np.inf) -> np.ndarray | None:
         """Return the lower bounds of :func:`pair_minima` (E,), or None for a bad q."""
