@@ -106,6 +106,7 @@ typedef struct {
                         (E + 3)) */
     double *rows;    /* 6 × (E + 2): a run's Jacobian rows, the points and normals (world_run) */
     double *screw;   /* 18 n: the joints' screws in the base frame (screws), then each component twice */
+    float *cf;       /* 4 S: the sphere centres x, y, z and radii in single precision (self_minimum) */
     int n;           /* the joints */
 } Work;
 
@@ -122,7 +123,7 @@ int cd_work_size(const Model *m)
     int n = m->n, S = m->n_spheres, K = m->n_solids, C = m->n_clouds;
     int U = m->n_supports, most = cd_most(m);
     return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C +
-           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 8 + 18 * n;
+           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 8 + 18 * n + 2 * S;
 }
 
 static Work layout(const Model *m, double *buf)
@@ -152,6 +153,7 @@ static Work layout(const Model *m, double *buf)
     w.run = w.jstamp + S;
     w.rows = w.run + (8 + 5) * (m->n_exact + 2) + 10 * S + 8 + cd_most(m) * (m->n_exact + 2);
     w.screw = w.rows + 6 * (m->n_exact + 2);
+    w.cf = (float *)(w.screw + 18 * n);
     w.n = n;
     return w;
 }
@@ -668,6 +670,13 @@ int cd_distances(const Model *m, const double *q, int count, const int *idx, dou
 
 #define BOUND_SLACK 1e-9 /* [m] a bound must exceed the least so far by this (rounding) to skip */
 
+/* A float ≥ x (x a double, not −inf): y = x + |x| 2⁻²² + 2⁻¹⁰⁰ rounds to the nearest float,
+   which is ≥ y − |y| 2⁻²⁴ > x (the double sum's own rounding is 2⁻⁵³ relative). */
+static inline float up32(double x)
+{
+    return (float)(x + fabs(x) * 0x1p-22 + 0x1p-100);
+}
+
 /* The minimizer found so far of one exact pair: its distance (the clip far before any), proxy
    pair (−1: none) and unit normal g (base frame: ∇φ_k for a world pair, c_s − c_t normalized
    for a self pair). */
@@ -894,35 +903,48 @@ static void self_minimum(const Model *m, Work *w, int e, const double *Ca, const
         u[1] = cy[s0] - cy[b0 + t0];
         u[2] = cz[s0] - cz[b0 + t0];
     }
-    /* A row's candidates without square roots: the row's distance d = √v² − r_s − r_t is ≤ the
-       least so far (as self_row rounds it) only if v² ≤ τ|τ|, τ = least + r_s + r_t + BOUND_SLACK
-       (the slack exceeds the rounding of d and of τ² for lengths below 10⁶ m); self_row then
-       decides. Two columns per SSE2 register where the compiler has them (v² as self_row
-       rounds it), the plain loop for the rest. */
-    const double *bx = cx + b0, *by = cy + b0, *bz = cz + b0, *rb = rad + b0;
+    /* A row's candidates, without square roots and in single precision: the row's distance
+       d = ‖v‖ − r_s − r_t (v = c_s − c_t, as self_row rounds it) is ≤ the least so far L only if
+       ‖v‖ ≤ τ = L + r_s + r_t + BOUND_SLACK (the slack exceeds d's rounding for lengths below
+       10⁶ m). In floats (u = 2⁻²⁴; c̃ = fl(c), |c̃ − c| ≤ u cmax per coordinate, cmax a bound on
+       every |coordinate| of both sides, from their balls) each difference is within 4u cmax, so
+       ‖ṽ‖ ≤ ‖v‖ + 7u cmax, and the sums of squares, the threshold τ̃ (from up32(L + r_s +
+       BOUND_SLACK + M) + fl(r_t)) and τ̃|τ̃| round by at most 4u relative each: with
+       M = 2⁻²⁰ (cmax + |L| + 2 rmax) + 1e-9 ≥ 7u cmax (1 + 2u) + u r_t + 4u τ, every row with
+       d ≤ L has fl(ṽ²) ≤ fl(τ̃|τ̃|). self_row then decides. Four columns per SSE register where
+       the compiler has them, the plain loop (the same float operations) for the rest. */
+    double cmax = fabs(Ca[0]) > fabs(Ca[1]) ? fabs(Ca[0]) : fabs(Ca[1]);
+    cmax = (fabs(Ca[2]) > cmax ? fabs(Ca[2]) : cmax) + ball[3];
+    for (int i = 0; i < 3; i++)
+        cmax = fabs(Cb[i]) + ball[7] > cmax ? fabs(Cb[i]) + ball[7] : cmax;
+    double rmax = ball[3] > ball[7] ? ball[3] : ball[7];
+    const float *fx = w->cf, *fy = fx + S, *fz = fy + S, *fr = fz + S;
+    const float *bx = fx + b0, *by = fy + b0, *bz = fz + b0, *rb = fr + b0;
     for (int s = a0; s < a1; s++) {
-        if (alpha[s] - top > best->least + BOUND_SLACK)
+        double least = best->least;
+        if (alpha[s] - top > least + BOUND_SLACK)
             continue;
-        double sx = cx[s], sy = cy[s], sz = cz[s], reach = best->least + rad[s] + BOUND_SLACK;
+        double M = 0x1p-20 * (cmax + fabs(least) + 2.0 * rmax) + 1e-9;
+        float sx = fx[s], sy = fy[s], sz = fz[s], reach = up32(least + rad[s] + BOUND_SLACK + M);
         int t = 0;
 #ifdef __SSE2__
-        __m128d SX = _mm_set1_pd(sx), SY = _mm_set1_pd(sy), SZ = _mm_set1_pd(sz), RE = _mm_set1_pd(reach);
-        __m128d ABS = _mm_castsi128_pd(_mm_set1_epi64x(0x7fffffffffffffffLL));
-        for (; t + 1 < count; t += 2) {
-            __m128d vx = _mm_sub_pd(SX, _mm_loadu_pd(bx + t)), vy = _mm_sub_pd(SY, _mm_loadu_pd(by + t));
-            __m128d vz = _mm_sub_pd(SZ, _mm_loadu_pd(bz + t)), tau = _mm_add_pd(RE, _mm_loadu_pd(rb + t));
-            __m128d v2 = _mm_add_pd(_mm_add_pd(_mm_mul_pd(vx, vx), _mm_mul_pd(vy, vy)), _mm_mul_pd(vz, vz));
-            int hit = _mm_movemask_pd(_mm_cmple_pd(v2, _mm_mul_pd(tau, _mm_and_pd(tau, ABS))));
-            for (int l = 0; l < 2; l++)
-                if (hit >> l & 1) {
+        __m128 SX = _mm_set1_ps(sx), SY = _mm_set1_ps(sy), SZ = _mm_set1_ps(sz), RE = _mm_set1_ps(reach);
+        __m128 ABS = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+        for (; t + 3 < count; t += 4) {
+            __m128 vx = _mm_sub_ps(SX, _mm_loadu_ps(bx + t)), vy = _mm_sub_ps(SY, _mm_loadu_ps(by + t));
+            __m128 vz = _mm_sub_ps(SZ, _mm_loadu_ps(bz + t)), tau = _mm_add_ps(RE, _mm_loadu_ps(rb + t));
+            __m128 v2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(vx, vx), _mm_mul_ps(vy, vy)), _mm_mul_ps(vz, vz));
+            int hit = _mm_movemask_ps(_mm_cmple_ps(v2, _mm_mul_ps(tau, _mm_and_ps(tau, ABS))));
+            for (int l = 0; hit; l++, hit >>= 1)
+                if (hit & 1) {
                     double g[3], d = self_row(m, w, s, b0 + t + l, g);
                     consider(best, d, row0 + (s - a0) * count + t + l, g);
                 }
         }
 #endif
         for (; t < count; t++) {
-            double vx = sx - bx[t], vy = sy - by[t], vz = sz - bz[t], tau = reach + rb[t];
-            if (vx * vx + vy * vy + vz * vz <= tau * fabs(tau)) {
+            float vx = sx - bx[t], vy = sy - by[t], vz = sz - bz[t], tau = reach + rb[t];
+            if (vx * vx + vy * vy + vz * vz <= tau * fabsf(tau)) {
                 double g[3], d = self_row(m, w, s, b0 + t, g);
                 consider(best, d, row0 + (s - a0) * count + t, g);
             }
@@ -1160,13 +1182,6 @@ static __attribute__((noinline)) void bound_hits(int na, int K, const float *res
 #endif
 }
 
-/* A float ≥ x (x a double, not −inf): y = x + |x| 2⁻²² + 2⁻¹⁰⁰ rounds to the nearest float,
-   which is ≥ y − |y| 2⁻²⁴ > x (the double sum's own rounding is 2⁻⁵³ relative). */
-static inline float up32(double x)
-{
-    return (float)(x + fabs(x) * 0x1p-22 + 0x1p-100);
-}
-
 /* How far a bound of plane_bounds can be below or above the one in real arithmetic from the same
    doubles: each single-precision bound a + g_x x + g_y y + g_z z − r rounds seven times (the four
    conversions of its operands a, g, c to float are exact for none of them, then three products
@@ -1201,8 +1216,7 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
     Best *best = (Best *)(sp + 20 * S); /* each live object's minimizer so far */
     float *bound = (float *)(best + E);           /* na × (live, padded) */
     double *jx = w->rows, *jy = jx + E, *jz = jy + E, *nx = jz + E, *ny = nx + E, *nz = ny + E;
-    for (int k = 0; k < K + 1; k++)
-        jx[k] = jy[k] = jz[k] = nx[k] = ny[k] = nz[k] = 0.0;
+    jx[K] = jy[K] = jz[K] = nx[K] = ny[K] = nz[K] = 0.0; /* the padding of jacobian_rows' pairs */
     for (int i = 0; i < na; i++) {
         float *t = sp + 20 * i;
 #ifdef __SSE2__
@@ -1233,6 +1247,7 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
         if (phi - radius >= far + BOUND_SLACK) {
             Best none = {far, -1, {0.0, 0.0, 0.0}};
             finish(m, w, c, r0 + k, e0 + k, rows, &none, 0);
+            jx[k] = jy[k] = jz[k] = nx[k] = ny[k] = nz[k] = 0.0; /* its row: 0 */
             continue;
         }
         mat_vec(T, gl, g);
@@ -1274,15 +1289,13 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
                 consider(b, d, m->exact_proxy[e] + i, h);
             }
         finish(m, w, c, r0 + k, e, rows, b, 0);
-        if (b->arg >= 0) { /* the minimizer's centre and normal (rows left out: 0) */
-            int at = m->pair_a[b->arg];
-            jx[k] = w->c[at];
-            jy[k] = w->c[S + at];
-            jz[k] = w->c[2 * S + at];
-            nx[k] = b->g[0];
-            ny[k] = b->g[1];
-            nz[k] = b->g[2];
-        }
+        int at = b->arg >= 0 ? m->pair_a[b->arg] : 0; /* the minimizer's centre and normal (none: 0) */
+        jx[k] = b->arg >= 0 ? w->c[at] : 0.0;
+        jy[k] = b->arg >= 0 ? w->c[S + at] : 0.0;
+        jz[k] = b->arg >= 0 ? w->c[2 * S + at] : 0.0;
+        nx[k] = b->g[0];
+        ny[k] = b->g[1];
+        nz[k] = b->g[2];
     }
     if (c->J)
         jacobian_rows(w, K, jx, jy, jz, nx, ny, nz, 0, m->sphere_joint[a0], 1.0, c->J + r0, rows);
@@ -1331,6 +1344,13 @@ int cd_signed_distances(const Model *m, const Call *c)
     if (c->J) {
         memset(c->J, 0, (size_t)rows * m->n * sizeof(double));
         screws(m, &w);
+    }
+    int S = m->n_spheres;
+    for (int i = 0; i < S; i++) { /* the spheres in single precision (self_minimum's filter) */
+        w.cf[i] = (float)w.c[i];
+        w.cf[S + i] = (float)w.c[S + i];
+        w.cf[2 * S + i] = (float)w.c[2 * S + i];
+        w.cf[3 * S + i] = (float)m->sphere_radius[i];
     }
     for (int r = 0; r < rows;) {
         int e = c->idx ? c->idx[r] : r;
