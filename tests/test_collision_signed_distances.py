@@ -12,6 +12,9 @@ the NumPy reference for the compiled kernel.
 
 from __future__ import annotations
 
+import functools
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -103,6 +106,50 @@ def test_the_result_does_not_depend_on_the_previous_call():
         cm.signed_distances(before)
         for a, b in zip(cm.signed_distances(q, return_index=True), first, strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+@functools.cache
+def _given_arm() -> pl.robots.Arm:
+    mbm = Path(__file__).parent / "data" / "mbm" / "panda"
+    return pl.robots.from_urdf(
+        mbm / "panda.urdf", tip="panda_hand", srdf=mbm / "panda.srdf", spheres=mbm / "panda_spherized.urdf"
+    )
+
+
+def test_signed_distances_with_the_given_sphere_model():
+    """The proxy from_urdf builds from panda_spherized.urdf (187 spheres: the self pairs' filter)."""
+    cm = CollisionModel(_given_arm(), model("bookshelf_thin_panda", "own").scene)
+    _check_minima(cm, np.vstack([configurations(cm.arm, 8, 21), _near_contact(cm, 4, 22)]))
+    _check_minima(cm, _motion(cm.arm, 10, 23))
+
+
+def test_signed_distances_with_objects_far_from_the_base():
+    """Objects 60 to 90 m away beside near ones: the single-precision bounds' margin grows with them."""
+    arm = with_proxy(panda(), spherized())
+    near = model("box_panda", "own").scene.objects
+    far = [
+        SceneObject(f"far{k}", (Shape.box(2.0, 3.0, 1.0, pose=_offset(_random_pose(rng), centre)),))
+        for k, (rng, centre) in enumerate(
+            (np.random.default_rng(k), c)
+            for k, c in enumerate(([60.0, 0, 0], [0, -75.0, 2.0], [50.0, 50.0, 40.0]))
+        )
+    ]
+    cm = CollisionModel(arm, Scene([*near, *far]))
+    _check_minima(cm, configurations(cm.arm, 12, 24))
+
+
+def test_a_self_tie_returns_the_first_row():
+    """Body 3's two spheres mirror each other about body 1's sphere: the self pair ties exactly."""
+    bodies = [Body("b1", 1, (Shape.sphere(0.05),)), Body("b3", 3, (Shape.sphere(0.05),))]
+    centres = [[0.25, 0.0, 0.0], [0.125, 0.0, -0.25], [0.375, 0.0, -0.25]]
+    proxy = SphereProxy(np.array([0, 1, 1]), np.array(centres), np.array([0.03, 0.02, 0.02]), np.zeros(3))
+    cm = CollisionModel(_chain_arm(bodies, proxy), None)
+    q0 = np.zeros(3)
+    d_all, _ = cm.proxy_distances(q0)
+    assert d_all[0] == d_all[1]  # an exact tie
+    d, _, idx = cm.signed_distances(q0, return_index=True)
+    assert idx[0] == 0 and d[0] == d_all[0]
+    _check_minima(cm, np.vstack([q0, configurations(cm.arm, 20, 25)]))
 
 
 def test_signed_distances_on_every_solid_kind():
