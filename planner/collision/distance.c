@@ -355,28 +355,22 @@ static inline __attribute__((always_inline)) double point_distance(const Model *
     if (!g)
         g = tmp;
     switch (m->solid_kind[k]) {
-    case BOX: {
-        double s[3], e[3], out = 0.0, worst = -INFINITY;
-        int face = 0;
-        for (int i = 0; i < 3; i++) {
-            s[i] = x[i] < 0.0 ? -1.0 : 1.0;
-            e[i] = fabs(x[i]) - h[i];
-            if (e[i] > worst) {
-                worst = e[i];
-                face = i;
-            }
-            if (e[i] > 0.0)
-                out += e[i] * e[i];
-        }
+    case BOX: { /* straight-line: the first axis of largest e on a tie; Σ e² over e > 0 in axis order */
+        double ex = fabs(x[0]) - h[0], ey = fabs(x[1]) - h[1], ez = fabs(x[2]) - h[2];
+        int face = ey > ex ? 1 : 0;
+        double worst = face ? ey : ex;
+        face = ez > worst ? 2 : face;
+        worst = ez > worst ? ez : worst;
         if (worst > 0.0) {
-            out = sqrt(out);
-            double inv = 1.0 / out;
-            for (int i = 0; i < 3; i++)
-                g[i] = e[i] > 0.0 ? s[i] * e[i] * inv : 0.0;
+            double px = ex > 0.0 ? ex : 0.0, py = ey > 0.0 ? ey : 0.0, pz = ez > 0.0 ? ez : 0.0;
+            double out = sqrt(px * px + py * py + pz * pz), inv = 1.0 / out;
+            g[0] = ex > 0.0 ? (x[0] < 0.0 ? -ex : ex) * inv : 0.0;
+            g[1] = ey > 0.0 ? (x[1] < 0.0 ? -ey : ey) * inv : 0.0;
+            g[2] = ez > 0.0 ? (x[2] < 0.0 ? -ez : ez) * inv : 0.0;
             return out;
         }
         g[0] = g[1] = g[2] = 0.0;
-        g[face] = s[face];
+        g[face] = x[face] < 0.0 ? -1.0 : 1.0;
         return worst;
     }
     case SPHERE: {
