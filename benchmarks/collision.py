@@ -121,6 +121,145 @@ def peer_model(cm: CollisionModel, meshes: str):
     return model, model.createData(), g, pin.GeometryData(g)
 
 
+#: What each measure for the 20 µs target bought (the text of benchmarks/collision.md's list).
+MEASURES = [
+    "What each measure for the 20 µs target bought (issue 19; the figures in this list are from "
+    "the runs that made them, paired on the same machine within minutes, with their load):",
+    "",
+    "- One row per exact pair (`signed_distances`: E = 98 to 252 rows) instead of one per proxy "
+    "pair (`proxy_distances`: P = 3,405 to 5,197 rows, every row of J written): the two columns.",
+    "- Supporting-plane bounds instead of the 1-Lipschitz bound per sphere: φ_k is convex, so "
+    "φ_k(c_s) ≥ φ_k(C) + ∇φ_k(C)·(c_s − C) with C the centre of the ball holding the body's "
+    "spheres; for self pairs the separable bound α_s − β_t. Unclipped, 1.22 proxy rows are "
+    "evaluated per world pair (bookshelf_thin, 200 random configurations). The per-pair call "
+    "against main's `pair_distances` (the 7 scenarios, 1000 configurations, load 4): unclipped "
+    "42-88 µs before, 26-53 µs after; far=0.3 22-30 µs before, 13-21 µs after.",
+    "- The minimizer's normal kept, each sphere's point Jacobian computed once per call for "
+    "the J rows, and a self pair's second plane along its first evaluated pair: the C loop's "
+    "median over the scenarios, unclipped with J, 72 to 64 thousand TSC ticks (2.45 GHz; load 3).",
+    "- One ctypes argument (a struct of pointers set once) instead of nine: 2.0 to 0.6 µs per call.",
+    "- Starting from the last call's minimizers when q is within 0.2 rad of the last call's (the "
+    "minimizer's own supporting plane bounds the other rows): along a motion the C loop's median, "
+    "unclipped with J, 56-58 to 38-39 thousand TSC ticks; random configurations unchanged (paired "
+    "runs, load 4).",
+    "- A self pair's surviving sphere rows computed whole (vectorized) before the comparisons: "
+    "about 5 % (5 of 6 paired runs, load 4).",
+    "- Tried and not kept: φ of one point through the branch-free vectorized loop (5 to 10 % "
+    "slower); the ball test without gradients before the plane bounds (no change).",
+    "- Where the unclipped time goes (perf cpu-clock samples, bookshelf_thin): spread over the "
+    "work of each world pair (φ and ∇φ at the ball centre, the plane bounds of the body's 6 to "
+    "19 spheres, the candidate's φ, the Jacobian row), about 300 TSC ticks per world pair; the "
+    "21-object shelf has 231 world pairs. Unclipped within 20 µs there needs the world pairs "
+    "evaluated in SIMD across objects (not done). Pruning `proxy_pairs` over the joint box "
+    "(not done): no sound bound drops more than about 15 % of the rows (docs/collision.md).",
+    "- Instruction counts (valgrind callgrind, bookshelf_thin, 1000 random configurations, the "
+    "compiled kernel only): about 289 thousand instructions per call, 1,150 per exact pair; "
+    "against about 110 thousand cycles (45 µs at 2.45 GHz) that is 2.6 instructions per cycle, "
+    "so the time follows the instruction count and 20 µs needs about 2.3 times fewer. Per call: "
+    "the world pairs' own lines (world_minimum) 92 thousand (the plane bounds of the body's "
+    "spheres 29, the search for their least 21), `point_distance` 46 (twice per world pair: at "
+    "the ball centre, at the first row), the 21 self pairs 37, the Jacobian rows 33, the 3 × 3 "
+    "rotations of centres and normals 37, the candidate rows' transforms 10, the rest of "
+    "the per-pair loop 16, the kinematics 9.",
+    "- Tried and not kept (paired runs, load 2.3 to 3.5): skipping the second pass when the "
+    "next least bound is above the first row's distance, and one fused pass for the bounds, "
+    "their least and the next least (the per-pair loop's own instructions, without the "
+    "candidate rows and the kinematics, 231.0 million per 1000 calls before, 230.8 "
+    "and 231.4 million after: no change); one reciprocal instead of three to five divisions "
+    "per φ gradient, and `-march=native -ffp-contract=off` (AVX2, no FMA contraction): the "
+    "kernel's median on bookshelf_thin 44.6 to 47.0 µs before against 45.4 to 46.7 µs after, "
+    "no change beyond the noise; the least of the bounds as a vectorized min reduction "
+    "(`#pragma omp simd`, `-fopenmp-simd`): 46.2 to 50.8 µs before against 48.1 to 65.0 µs "
+    "after (load 3.3 to 4). What remains is per-pair work that vectorizes only across "
+    "pairs: the world pairs of one body against all objects of one kind at once.",
+    "- A body's world pairs side by side (`world_run`): φ_k and ∇φ_k at the body's ball centre "
+    "per object (scalar), then one loop over the body's spheres that bounds all its objects at "
+    "once, two objects per SSE2 register (each object's least bound and its sphere; the bounds "
+    "are stored and then counted against each object's least distance, so only objects with a "
+    "second candidate are scanned); and the minimizers' Jacobian rows as U_j·(c × g) + V_j·g "
+    "from the joints' screws (U_j, V_j) = (u_j, o_j × u_j), two rows per register, one routine "
+    "for every row (so a row is the same on every path; it differs from `proxy_distances`' "
+    "gᵀ J_c by at most 4.4e-16 on 1,200 random configurations of 4 scenarios, the tests allow "
+    "1e-13). d and the minimizer index are bit for bit as before. Instruction counts "
+    "(callgrind, the compiled call only, 1000 random configurations, unclipped with J): "
+    "bookshelf_thin 337 to 279 thousand per call, table_pick 221 to 188 thousand. Tried and "
+    "not kept: the same loop left to GCC's vectorizer (311 thousand on bookshelf_thin: its "
+    "least/argmin state went through memory, 26 instructions per sphere-object bound), and a "
+    "second SSE2 pass with the supporting plane at the evaluated sphere's centre instead of "
+    "the rescan (314 thousand). Its benchmark run (load 4.2, five sessions on two cores) is "
+    "within the noise of the quiet run before it (code it did not change, in_collision and the "
+    "batch, moved by 1 to 90 %): the instruction counts are the comparison.",
+    "- Where the unclipped time goes now (bookshelf_thin, 279 thousand instructions per call; "
+    "callgrind's line attribution, approximate): the sphere-object bounds and their count about "
+    "60 (2,688 bounds), the rescan of objects with a second candidate about 9 (the plane at the "
+    "ball centre is loose near a box's edges and corners, so many objects have one), the 21 "
+    "self pairs about 30 (the separable bound, then whole rows of square roots), the Jacobian "
+    "rows about 45 (61 before the screw form: the same runs without J), the 3 × 3 rotations of "
+    "centres and normals about 30, φ at the ball centres and at the candidates about 30, the "
+    "per-object bookkeeping and the kinematics the rest. 20 µs there needs about 130 thousand: "
+    "each of these halved, not one removed.",
+    "- The second proxy is now the given sphere model made conservative (`from_urdf(..., "
+    "spheres=panda_spherized.urdf)`: 187 spheres, against the 59 taken as they are before, which "
+    "do not contain the meshes): more spheres, about 2.5 times the self sphere pairs of the own "
+    "proxy. Its instruction counts before this session's measures (the driver of "
+    "`benchmarks/collision_driver.py --keep` under callgrind, `--toggle-collect=cd_signed_distances`, "
+    "1000 random configurations, unclipped with J): 181 to 336 thousand per call, median "
+    "235 (own proxy: 139 to 279, median 189).",
+    "- The supporting-plane bounds in single precision, four objects per SSE2 register (x86-64's "
+    "baseline), each counted as its value less a margin 2⁻²⁰ (|a_k| + ‖g_k‖₁ c_max + r_max) that "
+    "bounds its seven roundings (the proof is in `plane_margin`'s comment): they only choose the "
+    "rows evaluated in double precision, so d, J and the minimizers stay bit for bit (checked on "
+    "the 7 scenarios, both proxies, random configurations and motions). Instructions: "
+    "bookshelf_thin 279 to 271 thousand (own), table_pick 235 to 224 (given). With a `nextafterf` "
+    "call per object to round the thresholds up, the compiled call's CPU time rose by 4 to 10 % "
+    "(paired runs of the C driver, load 9 to 17); with a rounding up by arithmetic (`up32`) it is "
+    "within 1 % of before: the float conversions eat what the wider registers save.",
+    "- Self pairs: the projections α_s, β_t fused with their least and greatest (`project`, two "
+    "spheres per SSE2 register), and a row's candidates filtered on ‖v‖² ≤ τ|τ| (τ = d* + r_s + "
+    "r_t + slack) without square roots, in single precision, four columns per SSE register, with "
+    "the rounding margin proved in the comment; `self_row` then decides in double precision (bit "
+    "for bit). The filter without square roots first raised the instruction count by 2 % and "
+    "lowered the time (the square root's throughput, not its count, was the cost). Together "
+    "(with `up32`): given proxy, table_pick 224 to 213 thousand instructions, bookshelf_thin 319 "
+    "to 307; the "
+    "compiled call's CPU time 0.93 to 0.94 times main's with the given proxy and 0.98 to 1.0 "
+    "times with the own proxy (paired C-driver runs, 4 and 3 scenarios, load 8 to 13). Only the "
+    "rows of a block without a minimizer get their Jacobian inputs zeroed (2 thousand).",
+    "- A box's φ and gradient in straight-line code (the same operations and tie rules, bit for "
+    "bit): own bookshelf_thin 266 to 262 thousand, given table_pick 213 to 208; CPU time 0.96 to "
+    "0.985 times (paired, load 13).",
+    "- In Python, the kernel sets the clip field of its ctypes argument only when it changes and "
+    "copies J in its own (column-major) order instead of forcing one: no change measurable (the "
+    "Python layer, `signed_distances` less the bare ctypes call, 3.8 and 5.9 µs on main against "
+    "3.9 and 5.9 µs, two paired runs, given proxy, table_pick, load 12).",
+    "- Tried and not kept: packing the columns of a self pair that can attain the minimum "
+    "(min α − β_t ≤ d*: it prunes almost none, 279.8 against 278.8 thousand); testing a rescan "
+    "candidate also against the supporting plane at the evaluated sphere (no fewer rows "
+    "evaluated: 267.7 against 264.2 thousand); `-fno-trapping-math` (no change). Measured, not "
+    "done: `-mavx2` (no FMA: results bit for bit on 2,000 configurations) cuts 16 % of the "
+    "instructions (given bookshelf_thin 316 to 268 thousand) and about 8 % of the time; it needs "
+    "a runtime dispatch and a scalar fallback.",
+    "- The instruction counts now (callgrind as above): own proxy 132 to 262 thousand per call, "
+    "median 175 (main: 189); given proxy 163 to 302, median 208 (main: 235). Of bookshelf_thin's "
+    "262 thousand (own), about 185 are the 231 world pairs (per pair: φ and ∇φ at the ball centre "
+    "and at the candidate with their 3 × 3 rotations about 300, the single-precision bounds and "
+    "their count about 110, the rescans and bookkeeping the rest), 35 the 21 self pairs, 8 the "
+    "kinematics and 14 the zeroing of J (callgrind counts `rep stosb` byte by byte: a few hundred "
+    "cycles).",
+    "- All of it against main, paired (`benchmarks/collision_driver.py --other`: a C driver calling "
+    "the compiled `cd_signed_distances` on the same 1000 configurations, main's kernel and this "
+    "one alternately, five rounds, median of the ratios; load 12, seven sessions on two cores): own proxy 0.92 to 0.98 times main's CPU "
+    "time (median 0.95), given proxy 0.88 to 0.93 (median 0.91; the compiled call's median over "
+    "the scenarios 26.6 to 23.7 µs). The benchmark run above was made at the same load (about "
+    "12): its figures are above those of the quiet run before (load 0.1 to 2: own proxy median "
+    "26.3 µs then, 28.1 now), so only paired runs compare. At this load the compiled call costs "
+    "about 0.11 µs per thousand instructions and the Python layer 4 to 6 µs, so 20 µs with the "
+    "given proxy needs about 130 thousand instructions per call, 40 % fewer than now: the world "
+    "pairs evaluated across objects in SIMD, or AVX2 behind a dispatch.",
+    "",
+]
+
+
 WALL: dict[str, list[float]] = {}  # the wall-clock medians, for the record beside the CPU ones
 
 
@@ -344,82 +483,7 @@ def main() -> None:
         "between random configurations (steps of at most 0.06 rad: each call starts from the last "
         "call's minimizers).",
         "",
-        "What each measure for the 20 µs target bought (issue 19; the figures in this list are from "
-        "the runs that made them, paired on the same machine within minutes, with their load):",
-        "",
-        "- One row per exact pair (`signed_distances`: E = 98 to 252 rows) instead of one per proxy "
-        "pair (`proxy_distances`: P = 3,405 to 5,197 rows, every row of J written): the two columns.",
-        "- Supporting-plane bounds instead of the 1-Lipschitz bound per sphere: φ_k is convex, so "
-        "φ_k(c_s) ≥ φ_k(C) + ∇φ_k(C)·(c_s − C) with C the centre of the ball holding the body's "
-        "spheres; for self pairs the separable bound α_s − β_t. Unclipped, 1.22 proxy rows are "
-        "evaluated per world pair (bookshelf_thin, 200 random configurations). The per-pair call "
-        "against main's `pair_distances` (the 7 scenarios, 1000 configurations, load 4): unclipped "
-        "42-88 µs before, 26-53 µs after; far=0.3 22-30 µs before, 13-21 µs after.",
-        "- The minimizer's normal kept, each sphere's point Jacobian computed once per call for "
-        "the J rows, and a self pair's second plane along its first evaluated pair: the C loop's "
-        "median over the scenarios, unclipped with J, 72 to 64 thousand TSC ticks (2.45 GHz; load 3).",
-        "- One ctypes argument (a struct of pointers set once) instead of nine: 2.0 to 0.6 µs per call.",
-        "- Starting from the last call's minimizers when q is within 0.2 rad of the last call's (the "
-        "minimizer's own supporting plane bounds the other rows): along a motion the C loop's median, "
-        "unclipped with J, 56-58 to 38-39 thousand TSC ticks; random configurations unchanged (paired "
-        "runs, load 4).",
-        "- A self pair's surviving sphere rows computed whole (vectorized) before the comparisons: "
-        "about 5 % (5 of 6 paired runs, load 4).",
-        "- Tried and not kept: φ of one point through the branch-free vectorized loop (5 to 10 % "
-        "slower); the ball test without gradients before the plane bounds (no change).",
-        "- Where the unclipped time goes (perf cpu-clock samples, bookshelf_thin): spread over the "
-        "work of each world pair (φ and ∇φ at the ball centre, the plane bounds of the body's 6 to "
-        "19 spheres, the candidate's φ, the Jacobian row), about 300 TSC ticks per world pair; the "
-        "21-object shelf has 231 world pairs. Unclipped within 20 µs there needs the world pairs "
-        "evaluated in SIMD across objects (not done). Pruning `proxy_pairs` over the joint box "
-        "(not done): no sound bound drops more than about 15 % of the rows (docs/collision.md).",
-        "- Instruction counts (valgrind callgrind, bookshelf_thin, 1000 random configurations, the "
-        "compiled kernel only): about 289 thousand instructions per call, 1,150 per exact pair; "
-        "against about 110 thousand cycles (45 µs at 2.45 GHz) that is 2.6 instructions per cycle, "
-        "so the time follows the instruction count and 20 µs needs about 2.3 times fewer. Per call: "
-        "the world pairs' own lines (world_minimum) 92 thousand (the plane bounds of the body's "
-        "spheres 29, the search for their least 21), `point_distance` 46 (twice per world pair: at "
-        "the ball centre, at the first row), the 21 self pairs 37, the Jacobian rows 33, the 3 × 3 "
-        "rotations of centres and normals 37, the candidate rows' transforms 10, the rest of "
-        "the per-pair loop 16, the kinematics 9.",
-        "- Tried and not kept (paired runs, load 2.3 to 3.5): skipping the second pass when the "
-        "next least bound is above the first row's distance, and one fused pass for the bounds, "
-        "their least and the next least (the per-pair loop's own instructions, without the "
-        "candidate rows and the kinematics, 231.0 million per 1000 calls before, 230.8 "
-        "and 231.4 million after: no change); one reciprocal instead of three to five divisions "
-        "per φ gradient, and `-march=native -ffp-contract=off` (AVX2, no FMA contraction): the "
-        "kernel's median on bookshelf_thin 44.6 to 47.0 µs before against 45.4 to 46.7 µs after, "
-        "no change beyond the noise; the least of the bounds as a vectorized min reduction "
-        "(`#pragma omp simd`, `-fopenmp-simd`): 46.2 to 50.8 µs before against 48.1 to 65.0 µs "
-        "after (load 3.3 to 4). What remains is per-pair work that vectorizes only across "
-        "pairs: the world pairs of one body against all objects of one kind at once.",
-        "- A body's world pairs side by side (`world_run`): φ_k and ∇φ_k at the body's ball centre "
-        "per object (scalar), then one loop over the body's spheres that bounds all its objects at "
-        "once, two objects per SSE2 register (each object's least bound and its sphere; the bounds "
-        "are stored and then counted against each object's least distance, so only objects with a "
-        "second candidate are scanned); and the minimizers' Jacobian rows as U_j·(c × g) + V_j·g "
-        "from the joints' screws (U_j, V_j) = (u_j, o_j × u_j), two rows per register, one routine "
-        "for every row (so a row is the same on every path; it differs from `proxy_distances`' "
-        "gᵀ J_c by at most 4.4e-16 on 1,200 random configurations of 4 scenarios, the tests allow "
-        "1e-13). d and the minimizer index are bit for bit as before. Instruction counts "
-        "(callgrind, the compiled call only, 1000 random configurations, unclipped with J): "
-        "bookshelf_thin 337 to 279 thousand per call, table_pick 221 to 188 thousand. Tried and "
-        "not kept: the same loop left to GCC's vectorizer (311 thousand on bookshelf_thin: its "
-        "least/argmin state went through memory, 26 instructions per sphere-object bound), and a "
-        "second SSE2 pass with the supporting plane at the evaluated sphere's centre instead of "
-        "the rescan (314 thousand). Its benchmark run (load 4.2, five sessions on two cores) is "
-        "within the noise of the quiet run before it (code it did not change, in_collision and the "
-        "batch, moved by 1 to 90 %): the instruction counts are the comparison.",
-        "- Where the unclipped time goes now (bookshelf_thin, 279 thousand instructions per call; "
-        "callgrind's line attribution, approximate): the sphere-object bounds and their count about "
-        "60 (2,688 bounds), the rescan of objects with a second candidate about 9 (the plane at the "
-        "ball centre is loose near a box's edges and corners, so many objects have one), the 21 "
-        "self pairs about 30 (the separable bound, then whole rows of square roots), the Jacobian "
-        "rows about 45 (61 before the screw form: the same runs without J), the 3 × 3 rotations of "
-        "centres and normals about 30, φ at the ball centres and at the candidates about 30, the "
-        "per-object bookkeeping and the kinematics the rest. 20 µs there needs about 130 thousand: "
-        "each of these halved, not one removed.",
-        "",
+        *MEASURES,
         f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before, "
         f"{load_after[0]:.2f} after.",
     ]
