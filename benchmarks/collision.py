@@ -248,7 +248,8 @@ MEASURES = [
     "cycles).",
     "- All of it against main, paired (`benchmarks/collision_driver.py --other`: a C driver calling "
     "the compiled `cd_signed_distances` on the same 1000 configurations, main's kernel and this "
-    "one alternately, five rounds, median of the ratios; load 12, seven sessions on two cores): own proxy 0.92 to 0.98 times main's CPU "
+    "one alternately, five rounds, median of the ratios; load 12, seven sessions on two "
+    "cores): own proxy 0.92 to 0.98 times main's CPU "
     "time (median 0.95), given proxy 0.88 to 0.93 (median 0.91; the compiled call's median over "
     "the scenarios 26.6 to 23.7 µs). The benchmark run above was made at the same load (about "
     "12): its figures are above those of the quiet run before (load 0.1 to 2: own proxy median "
