@@ -168,3 +168,17 @@ def test_aligned_sets():
     )
     x[3] = 0.5  # elbow bent: none
     assert aligned.aligned_sets(x, 1e-2) == []
+
+
+@pytest.mark.xfail(strict=True, reason="open: θ1 and θ3 both on a limit with the shoulder triple aligned")
+def test_known_miss_two_family_joints_on_limits(rounded):  # noqa: F811
+    """Found by test_nearest_at_aligned_axes_many: 7 decimals, 1e-6 m offsets, θ1 and θ3 on upper limits.
+
+    θ2 = 1e-6, θ4 = 0 (the shoulder triple aligned): nearest answers 1.98 from q_ref, q is at 1.54.
+    With two of the family's three joints on their bounds the solution is an isolated corner of
+    the box, which no seed's reduced solve reaches (the held retry needs two free family joints).
+    """
+    u = np.array([0.91886283, 0.41723948, 0.91886283, 0.71058409, 0.02942349, 0.68504787, 0.2])
+    u_ref = u.copy()
+    u_ref[0] = 0.81141489
+    aligned_check(rounded, (7, 1e-6, 3, u, {1: 1e-6, 3: -0.0}, np.array([1, 0, 1, 0, 0, 0, 0]), u_ref, None))
