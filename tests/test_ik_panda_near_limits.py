@@ -354,10 +354,19 @@ def test_nearest_at_the_continua_on_the_rounded_text_many(pybullet_ik, case):
 # both continua at once (q2 = 0, q4 = −1e-6), q_ref off q by 0.01 in some joints (found by the
 # strategy): nearest's distance to q_ref was 0.014141459 against the numeric solve's
 # 0.014141293 (the descent stopped at a pose error of 5e-13, the numeric solve at 1e-12), and
-# 0.017366 against q's 0.017321 (the descent left q1 + q3 split 1.8e-3 apart)
+# 0.017366 against q's 0.017321 (the descent left q1 + q3 split 1.8e-3 apart); q4 = −1.7e-7
+# with 0.3 rad of noise (a seeded sample, not the strategy): the closed form's feasible q7 there
+# is a window 1e-7 wide inside one scan cell and the aligned starts' polishes stall at q4 = 0,
+# its limit: nearest answered 1.2317 against q's 0.5914 (now the search in the aligned window)
 BOTH_CONTINUA = {
     "q5_q7_off": ([0.0, 0.0, 0.0, -1e-6, -1.44865, 1.8675, 0.0], [0, 0, 0, 0, 0.01, 0, 0.01]),
     "q2_q5_q7_off": ([0.0, 0.0, 0.0, -1e-6, -1.44865, 1.8675, 0.0], [0, 0.01, 0, 0, 0.01, 0, 0.01]),
+    "window_of_1e-7": (
+        [-0.5958688646591277, 0.0, 0.13880142837684684, -1.6928718516780438e-07, 2.136434385223247,
+         0.7159269380964233, -0.3229836055499429],
+        [-0.29768809516, 0.23710004094, -0.19339624243, -0.05282965412, 0.21827249445, -0.2954561201,
+         0.17261380461],
+    ),
 }  # fmt: skip
 
 

@@ -50,6 +50,12 @@ aligned set by (q2, q4 − q4*) only a part of that plane stays free to the pose
 every start's polished row gives three more: its (q1, q3, q5), (q1, q3) and (q3, q5) moved
 along their sum to the point nearest to q_ref within the limits (the weighted projection
 x_j = clip(q_ref,j + λ / w_j), λ by bisection on the sum), each polished again and descended.
+Where both continua meet a limit (q2 = 0, q4 within 1e-7 of q4* = its upper limit 0) those
+polishes can stall short of 5e-13 (q4 pinned on the limit at the singular root) and the closed
+form's feasible q7 is a window ~1e-7 rad wide, inside one scan cell, along which (q1, q3, q5)
+turn by radians per nanoradian: the closed-form search of ``nearest`` is then also run in the
+q7 window round q7* (:meth:`ContinuumRefiner.aligned_window`) on a grid of
+:data:`_WINDOW_CELLS` cells across it; its checked answer is a candidate and a start.
 
 Each result is a candidate only when it passes the solver's answer check (within the
 limits, T(q) reproduces T* by forward kinematics): the nearest of the candidates and the
@@ -83,6 +89,9 @@ _ALIGNED_SEED = 1e-6  # ‖e‖ [m, rad] an aligned start's polish must reach (a
 _OFF_ALIGNED = 1e-6  # rad: q4 held this far off q4* (inside the limits) in the second aligned start
 _FREE_SUMS = ([0, 2, 4], [0, 2], [2, 4])  # the aligned set's free sums: both, the shoulder's, the elbow's
 _PATIENCE = 20  # Newton iterations without halving ‖e‖ before a polish stops (slow at a singularity)
+_WINDOW_GAPS = 4.0  # the aligned window: q7* ± (this many gaps g / |a7| + _WINDOW_MIN) (aligned_window)
+_WINDOW_MIN = 1e-6  # rad
+_WINDOW_CELLS = 200  # the closed form's q7 search over the aligned window: this many grid cells
 
 
 class ContinuumRefiner:
@@ -101,15 +110,20 @@ class ContinuumRefiner:
         The solver's re-split of singular shoulders: (rows (k, 7), q_ref, T, wts) → rows
         (PandaIK._split: q1 + q3 split nearest to q_ref where |sin q2| < SINGULAR_SPLIT and
         the split row passes the check).
+    window_nearest : callable
+        The solver's closed-form search in a q7 window: (T, q_ref, wts, (lo, hi) [rad],
+        cells) → the checked nearest solution (7,) with q7 in the window, the window cut into
+        ``cells`` grid cells, or None (none there, or none passes the check).
     """
 
-    def __init__(self, arm, params: PandaParams, passes, split):
+    def __init__(self, arm, params: PandaParams, passes, split, window_nearest):
         self._params = params
         self._elbow = tuple(float(e) for e in params.elbow_singular)
         self.lower, self.upper = params.lower, params.upper
         self._lower, self._upper = self.lower.tolist(), self.upper.tolist()  # Python floats for runs()
         self._passes = passes
         self._split = split
+        self._window_nearest = window_nearest
         self._arm = arm
         self._polisher: Polisher | None = None  # built at the first local solve
         p = params
@@ -135,6 +149,30 @@ class ContinuumRefiner:
         (the dot products of the module docstring do not depend on the frame; it runs on every
         call of ``nearest`` on an aligned arm).
         """
+        point = self._aligned_point(T)
+        return None if point is None else point[0]
+
+    def aligned_window(self, T: np.ndarray) -> tuple[float, float] | None:
+        """Return the q7 window (lo, hi) [rad] round q7* of :meth:`aligned_q7`, or None with it.
+
+        The wrist centres W(q7) are a circle of radius |a7| passing within the gap g of W*:
+        |W(q7) − W*|² ≈ g² + a7² (q7 − q7*)², so a solution whose wrist centre is within δ
+        of W* has |q7 − q7*| ≲ √(δ² − g²) / |a7|. The window, q7* ± (:data:`_WINDOW_GAPS`
+        g / |a7| + :data:`_WINDOW_MIN`), holds the solutions whose wrist centre is within a
+        few gaps of W*: next to the aligned set the closed form's feasible q7 there can be
+        1e-7 rad wide (q4 within 1e-7 of q4* on its limit), narrower than the scan's cells.
+        """
+        point = self._aligned_point(T)
+        if point is None:
+            return None
+        w = _WINDOW_GAPS * point[1] / abs(self._params.a7) + _WINDOW_MIN
+        return point[0] - w, point[0] + w
+
+    def _aligned_point(self, T: np.ndarray) -> tuple[float, float] | None:
+        """Return (q7* [rad], g [m]) of the circle of wrist centres' nearest point to W*, or None.
+
+        None when the arm is not aligned or g ≥ NEAR_ALIGNED (module docstring).
+        """
         if self._aligned is None:
             return None
         (wx, wy, wz), (c, s), dt, a7 = self._w_base, self._tip, self._params.tip_offset, self._params.a7
@@ -147,7 +185,8 @@ class ContinuumRefiner:
         gap2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + a7 * a7 - 2.0 * abs(a7) * math.hypot(a, b)
         if not gap2 < NEAR_ALIGNED**2:
             return None
-        return math.atan2(-b, a) if a7 > 0 else math.atan2(b, -a)
+        t = math.atan2(-b, a) if a7 > 0 else math.atan2(b, -a)
+        return t, math.sqrt(max(gap2, 0.0))
 
     def runs(self, T: np.ndarray, q_ref: np.ndarray, q: np.ndarray) -> bool:
         """Return whether the local solve runs for the pose T, q_ref (7,) and the answer q (7,).
@@ -187,6 +226,13 @@ class ContinuumRefiner:
             s[3] = e - _OFF_ALIGNED if e - _OFF_ALIGNED >= self.lower[3] else e + _OFF_ALIGNED
             held = self._polisher_().polish(T, np.clip(s, self.lower, self.upper), hold=3, patience=_PATIENCE)
             starts.append(held[0])
+            window = self.aligned_window(T)
+            found = None if window is None else self._window_nearest(T, q_ref, wts, window, _WINDOW_CELLS)
+            if found is not None:  # checked; its own descent may gain the last of the free turn
+                d = float(np.sum(w * (found - q_ref) ** 2))
+                if d < best_d:
+                    best, best_d = found, d
+                starts.append(found)
         for x in starts:
             for r in self._local(T, x, q_ref, wts, aligned=t is not None):
                 d = float(np.sum(w * (r - q_ref) ** 2))

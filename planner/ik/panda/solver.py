@@ -98,7 +98,7 @@ class PandaIK:
         self._tol_gain = (_DEFECT_GAIN * reach, _DEFECT_GAIN)
         self._c = native.search_for(params, arm, (_FK_TOL, *self._tol_gain)) if compiled else None
         self._inner: dict[float, PandaIK] = {}  # margin → this solver with shrunk limits (see nearest)
-        self._refiner = ContinuumRefiner(arm, params, self._passes, self._split)
+        self._refiner = ContinuumRefiner(arm, params, self._passes, self._split, self._window_nearest)
 
     @property
     def compiled(self) -> bool:
@@ -381,10 +381,27 @@ class PandaIK:
             self._inner[m] = inner
         return self._inner[m]
 
-    def _nearest(self, T, q_ref, wts, *, restrict=None) -> tuple[np.ndarray, int, float, bool]:
+    def _window_nearest(self, T, q_ref, wts, window, cells: int) -> np.ndarray | None:
+        """Return the checked nearest solution (7,) with q7 in ``window`` (lo, hi) [rad], or None.
+
+        The search of :meth:`_nearest` restricted to the window, its grid ``cells`` cells
+        across it (the scan's step is q7's range / n_grid); None when the window holds no
+        feasible q7 or no candidate passes the answer check.
+        """
+        n_grid = math.ceil((self.upper[6] - self.lower[6]) * cells / (window[1] - window[0]))
+        try:
+            q, _, _, checked = self._nearest(T, q_ref, wts, restrict=window, n_grid=min(n_grid, 2**30))
+        except Unreachable:
+            return None
+        return q if checked else None
+
+    def _nearest(
+        self, T, q_ref, wts, *, restrict=None, n_grid: int = N_GRID
+    ) -> tuple[np.ndarray, int, float, bool]:
         """Return (q, branch, q7, checked) minimizing D over the intervals.
 
         ``restrict`` = (lo, hi): q7 window only; Unreachable when it holds no feasible q7.
+        ``n_grid``: the scan's grid cells over q7's whole range.
         ``checked`` says q has passed the answer check: of the candidates (interval ends, grid
         points, refined minima) the nearest that passes it is returned, so a candidate that
         fails gives way to the next (compiled: of the eight nearest); when none passes, the
@@ -392,7 +409,7 @@ class PandaIK:
         """
         if self._c is not None:
             T, q_ref = np.ascontiguousarray(T, dtype=float), np.ascontiguousarray(q_ref, dtype=float)
-            status, q, b, t = self._c.nearest(T, q_ref, wts, N_GRID, restrict)
+            status, q, b, t = self._c.nearest(T, q_ref, wts, n_grid, restrict)
             if status == 1:
                 if restrict is not None:
                     raise Unreachable("no feasible q7 in the window")
@@ -416,7 +433,7 @@ class PandaIK:
                 if restrict is not None:
                     lo, hi = max(lo, restrict[0]), min(hi, restrict[1])
                 window = (lo, hi)
-        sc = scan(self.params, R7, P7, window=window)
+        sc = scan(self.params, R7, P7, window=window, n_grid=n_grid)
         if not any(sc.branch_intervals) and not cands:
             if restrict is not None:
                 raise Unreachable("no feasible q7 in the window")
