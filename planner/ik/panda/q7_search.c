@@ -63,6 +63,8 @@ static const double PI = 3.141592653589793;
 static inline double dmin(double a, double b) { return a < b ? a : b; }
 static inline double dmax(double a, double b) { return a > b ? a : b; }
 static inline double clamp(double x, double lo, double hi) { return x < lo ? lo : x > hi ? hi : x; }
+/* a difference of two angles within one turn, x ∈ (−2π, 2π), as a turn in (−π, π] */
+static inline double wrap_turn(double x) { return x > PI ? x - TWO_PI : x <= -PI ? x + TWO_PI : x; }
 
 /* the pose in the shoulder frame: the joint-7 frame columns x7, y7, z7 and origin P7 */
 typedef struct {
@@ -681,12 +683,15 @@ static void turns(const Grid *g, double *d, double skip, const unsigned char *ex
     int cells = g->n - 1;
     for (int c = 0; c < cells; c++) {
         if (!(exam[c] || (c > 0 && exam[c - 1]) || (c + 1 < cells && exam[c + 1]))) continue;
-        const double *q0 = g->q + 56 * g->qi[c], *q1 = g->q + 56 * g->qi[c + 1];
-        for (int b = 0; b < 8; b++)
-            for (int j = 0; j < 6 && g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip; j++) {
-                double x = q1[7 * b + j] - q0[7 * b + j];
-                d[48 * c + 6 * b + j] = x > PI ? x - TWO_PI : x <= -PI ? x + TWO_PI : x;
+        const double *q0 = g->q + 56 * g->qi[c], *q1 = g->q + 56 * g->qi[c + 1], *M0 = g->M + 8 * c;
+        for (int b = 0; b < 8; b++) {
+            if (!(M0[b] >= skip && M0[8 + b] >= skip)) continue;
+            const double *x0 = q0 + 7 * b, *x1 = q1 + 7 * b;
+            double *dc = d + 48 * c + 6 * b;
+            for (int j = 0; j < 6; j++) {
+                dc[j] = wrap_turn(x1[j] - x0[j]);
             }
+        }
     }
 }
 
@@ -724,11 +729,6 @@ typedef struct {
     int rows; /* the grid's q rows (in the order evaluated) that best has read */
 } Bound;
 
-/* the turn (in (−π, π]) of joint j of branch b over cell c */
-static inline double turn(const Grid *g, int c, int b, int j) {
-    double x = g->q[56 * g->qi[c + 1] + 7 * b + j] - g->q[56 * g->qi[c] + 7 * b + j];
-    return x > PI ? x - TWO_PI : x <= -PI ? x + TWO_PI : x;
-}
 
 /* the distance from r to the values a wrapped joint takes on [lo, hi] (lo ≥ base − 2π,
  * hi < base + 4π): the part beyond its turn [base, base + 2π) appears 2π back (forward) */
@@ -759,16 +759,22 @@ static double cell_bound_upto(const double *prm, const Grid *g, int c, int b, co
     double gap = qr[6] < t0 ? t0 - qr[6] : qr[6] > t1 ? qr[6] - t1 : 0.0, lb = wt[6] * gap * gap;
     if (lb > limit || !(g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip)) return lb;
     double hc = t1 - t0, bend = 0.0, d[6];
-    for (int j = 0; j < 6; j++) d[j] = turn(g, c, b, j);
+    const double *x0 = g->q + 56 * g->qi[c] + 7 * b, *x1 = g->q + 56 * g->qi[c + 1] + 7 * b;
+    for (int j = 0; j < 6; j++) d[j] = wrap_turn(x1[j] - x0[j]);
     int left = c > 0 && g->M[8 * (c - 1) + b] >= skip, right = c + 2 < g->n && g->M[8 * (c + 2) + b] >= skip;
     if (!left && !right)
         for (int j = 0; j < 6; j++) bend = dmax(bend, fabs(d[j]));
-    if (left && t0 > g->t[c - 1])
-        for (int j = 0; j < 6; j++) bend = dmax(bend, fabs(d[j] - turn(g, c - 1, b, j) * (hc / (t0 - g->t[c - 1]))));
-    if (right && g->t[c + 2] > t1)
-        for (int j = 0; j < 6; j++) bend = dmax(bend, fabs(d[j] - turn(g, c + 1, b, j) * (hc / (g->t[c + 2] - t1))));
+    if (left && t0 > g->t[c - 1]) {
+        const double *xl = g->q + 56 * g->qi[c - 1] + 7 * b;
+        double r = hc / (t0 - g->t[c - 1]);
+        for (int j = 0; j < 6; j++) bend = dmax(bend, fabs(d[j] - wrap_turn(x0[j] - xl[j]) * r));
+    }
+    if (right && g->t[c + 2] > t1) {
+        const double *xr = g->q + 56 * g->qi[c + 2] + 7 * b;
+        double r = hc / (g->t[c + 2] - t1);
+        for (int j = 0; j < 6; j++) bend = dmax(bend, fabs(d[j] - wrap_turn(xr[j] - x1[j]) * r));
+    }
     double pad = prm[PRM_SMOOTH] + bend;
-    const double *x0 = g->q + 56 * g->qi[c] + 7 * b;
     for (int j = 0; j < 6; j++) {
         double a = x0[j], e = a + d[j], base = prm[PRM_LO + j] - prm[PRM_WEPS];
         if (j != 1 && (e < base || e >= base + TWO_PI)) continue;
@@ -1022,10 +1028,15 @@ static int hidden_point(const double *prm, const Pose *P, double a, double b, in
 static void cell_rates(const Grid *g, double skip, double *rate, double *top) {
     for (int c = 0; c + 1 < g->n; c++) {
         double h = g->t[c + 1] - g->t[c];
+        const double *q0 = g->q + 56 * g->qi[c], *q1 = g->q + 56 * g->qi[c + 1], *M0 = g->M + 8 * c;
         for (int b = 0; b < 8; b++) {
-            int live = h > 0.0 && g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip;
-            double r = 0.0;
-            for (int j = 0; j < 6; j++) r = dmax(r, rate[48 * c + 6 * b + j] = live ? fabs(turn(g, c, b, j)) / h : 0.0);
+            double r = 0.0, *rc = rate + 48 * c + 6 * b;
+            if (h > 0.0 && M0[b] >= skip && M0[8 + b] >= skip) {
+                const double *x0 = q0 + 7 * b, *x1 = q1 + 7 * b;
+                for (int j = 0; j < 6; j++) r = dmax(r, rc[j] = fabs(wrap_turn(x1[j] - x0[j])) / h);
+            } else {
+                for (int j = 0; j < 6; j++) rc[j] = 0.0;
+            }
             top[8 * c + b] = r;
         }
     }
