@@ -752,7 +752,13 @@ static double wrapped_gap(double r, double lo, double hi, double base) {
  * pad = smooth + (the cell's bend, as bend() reads it) of its chord (a cell whose joints bend
  * more is subdivided, so its bend is in pad), a wrapped joint's values taken round its turn
  * (a chord within pad of the wrap point may cross it: the values beyond appear 2π away). A
- * joint whose chord leaves its range's turn is not bounded. */
+ * joint whose chord leaves its range's turn is not bounded.
+ * Not a proof. The self-motion q(t) solves J6 q' = −J7 (J7 = (0, z7) at a point of joint 7's
+ * axis, fixed by T), so |q(t) − chord| ≤ K h²/8 with K ≥ |q''| = |J6⁻¹ J6' q'|; bounding
+ * ‖J6⁻¹‖ over the cell from σ_min(J6) at an end and J6's Lipschitz constant L in q needs
+ * σ_min² > 4 L h. On example-robot-data's Panda (lengths over 0.3 m, L = 17.4) at the 48 mrad
+ * cell that held for none of 2,755 cells of 30 random poses (σ_min ≤ 0.47, median 0.17): that
+ * route proves cells only ~100 times narrower (benchmarks/ik_panda.md, run of branch pan6). */
 static double cell_bound_upto(const double *prm, const Grid *g, int c, int b, const Bound *B, double limit) {
     const double *qr = B->qr, *wt = B->wt;
     double skip = -prm[PRM_SKIP], t0 = g->t[c], t1 = g->t[c + 1];
