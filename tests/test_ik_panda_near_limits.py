@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import dense_min, derandomized, robot_urdf
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 import planner as pl
@@ -400,6 +400,34 @@ def test_nearest_at_both_continua_on_the_rounded_text(pybullet_ik, case):
     q = ik.lower + u * (ik.upper - ik.lower)
     q[1], q[3] = q2, q4
     check_continuum(ik, q, np.clip(q + noise, ik.lower, ik.upper))
+
+
+@settings(FAST, max_examples=60)
+@given(case=both_continua_seeds())
+@example(
+    case=(
+        np.array([0.8869797011693914, 0.19557783566702502, 0.3396394269430179, 0.39096484636660717,
+                  0.415761134639971, 0.5229499385914824, 0.7885898115955893]),
+        -9.694345849078172e-07, -3.401594606056007e-08, np.zeros(7),
+    )
+)  # fmt: skip
+def test_aligned_window_holds_the_seeds_q7(pybullet_ik, case):
+    """Both continua at once: q's own q7 lies in the aligned window of fk(q), well inside.
+
+    The window (``ContinuumRefiner.aligned_window``) is where nearest also runs the closed-form
+    search; the seed q is a solution there, so its q7 must be in it (within the middle half:
+    the window's width is no knife-edge). The example (a seeded sample) was 1.45 half-widths
+    out of the window as first written (q7* ± (4 g / |a7| + 1e-6)): q2 = −9.7e-7 moves the
+    wrist centre off W* by more than the gap says.
+    """
+    ik = pybullet_ik
+    u, q2, q4, _ = case
+    q = ik.lower + u * (ik.upper - ik.lower)
+    q[1], q[3] = q2, q4
+    window = ik._refiner.aligned_window(ik.arm.fk(q))
+    assert window is not None, q.tolist()
+    lo, hi = window
+    assert abs(q[6] - 0.5 * (lo + hi)) <= 0.25 * (hi - lo), (q.tolist(), window)
 
 
 @pytest.mark.slow

@@ -89,8 +89,8 @@ _ALIGNED_SEED = 1e-6  # ‖e‖ [m, rad] an aligned start's polish must reach (a
 _OFF_ALIGNED = 1e-6  # rad: q4 held this far off q4* (inside the limits) in the second aligned start
 _FREE_SUMS = ([0, 2, 4], [0, 2], [2, 4])  # the aligned set's free sums: both, the shoulder's, the elbow's
 _PATIENCE = 20  # Newton iterations without halving ‖e‖ before a polish stops (slow at a singularity)
-_WINDOW_GAPS = 4.0  # the aligned window: q7* ± (this many gaps g / |a7| + _WINDOW_MIN) (aligned_window)
-_WINDOW_MIN = 1e-6  # rad
+_WINDOW_GAPS = 16.0  # the aligned window: q7* ± (this many gaps g / |a7| + _WINDOW_MIN) (aligned_window)
+_WINDOW_MIN = 1e-4  # rad: the aligned window's least half-width
 _WINDOW_CELLS = 200  # the closed form's q7 search over the aligned window: this many grid cells
 
 
@@ -158,9 +158,11 @@ class ContinuumRefiner:
         The wrist centres W(q7) are a circle of radius |a7| passing within the gap g of W*:
         |W(q7) − W*|² ≈ g² + a7² (q7 − q7*)², so a solution whose wrist centre is within δ
         of W* has |q7 − q7*| ≲ √(δ² − g²) / |a7|. The window, q7* ± (:data:`_WINDOW_GAPS`
-        g / |a7| + :data:`_WINDOW_MIN`), holds the solutions whose wrist centre is within a
-        few gaps of W*: next to the aligned set the closed form's feasible q7 there can be
-        1e-7 rad wide (q4 within 1e-7 of q4* on its limit), narrower than the scan's cells.
+        g / |a7| + :data:`_WINDOW_MIN`), holds the solutions whose wrist centre is within
+        16 gaps of W* or whose q2 moves it by up to 1e-4 |a7| (q2 turns W about the shoulder,
+        |W − S| ≤ 0.7 m on the Panda: |q2| up to ~1e-5). Next to the aligned set the closed
+        form's feasible q7 there can be 1e-7 rad wide (q4 within 1e-7 of q4* on its limit),
+        narrower than the scan's cells.
         """
         point = self._aligned_point(T)
         if point is None:
