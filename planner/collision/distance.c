@@ -99,11 +99,14 @@ typedef struct {
                         calls (the buffer is the caller's), a starting point only */
     int near;        /* this call's q is within WARM_STEP of the last: start from its minimizers */
     double *jstamp;  /* S: 1 when the sphere's point Jacobian is in Jc (jacobian_row's layout) */
-    double *run;     /* (8 + 5 + most) × (E + 2) + 10 S: a body's objects side by side (world_run): planes a, g (3),
-                        least, argmin, hits, which; the body's spheres, each coordinate twice; E + 2 Best;
-                        the bounds (the most spheres of a body × (E + 2)) */
+    double *run;     /* (8 + 5 + most) × (E + 2) + 10 S + 8: a body's objects side by side (world_run):
+                        margins, which (E + 2 each), then in single precision (E + 4 each) planes a, g (3),
+                        least, argmin, threshold, and the hits (int); the body's spheres, each coordinate
+                        four times (float); E + 2 Best; the bounds (float, the most spheres of a body ×
+                        (E + 3)) */
     double *rows;    /* 6 × (E + 2): a run's Jacobian rows, the points and normals (world_run) */
     double *screw;   /* 18 n: the joints' screws in the base frame (screws), then each component twice */
+    float *cf;       /* 4 S: the sphere centres x, y, z and radii in single precision (self_minimum) */
     int n;           /* the joints */
 } Work;
 
@@ -120,7 +123,7 @@ int cd_work_size(const Model *m)
     int n = m->n, S = m->n_spheres, K = m->n_solids, C = m->n_clouds;
     int U = m->n_supports, most = cd_most(m);
     return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C +
-           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 18 * n;
+           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 8 + 18 * n + 2 * S;
 }
 
 static Work layout(const Model *m, double *buf)
@@ -148,8 +151,9 @@ static Work layout(const Model *m, double *buf)
     w.near = 0;
     w.jstamp = w.warm + m->n_exact + n + 1;
     w.run = w.jstamp + S;
-    w.rows = w.run + (8 + 5) * (m->n_exact + 2) + 10 * S + cd_most(m) * (m->n_exact + 2);
+    w.rows = w.run + (8 + 5) * (m->n_exact + 2) + 10 * S + 8 + cd_most(m) * (m->n_exact + 2);
     w.screw = w.rows + 6 * (m->n_exact + 2);
+    w.cf = (float *)(w.screw + 18 * n);
     w.n = n;
     return w;
 }
@@ -351,28 +355,22 @@ static inline __attribute__((always_inline)) double point_distance(const Model *
     if (!g)
         g = tmp;
     switch (m->solid_kind[k]) {
-    case BOX: {
-        double s[3], e[3], out = 0.0, worst = -INFINITY;
-        int face = 0;
-        for (int i = 0; i < 3; i++) {
-            s[i] = x[i] < 0.0 ? -1.0 : 1.0;
-            e[i] = fabs(x[i]) - h[i];
-            if (e[i] > worst) {
-                worst = e[i];
-                face = i;
-            }
-            if (e[i] > 0.0)
-                out += e[i] * e[i];
-        }
+    case BOX: { /* straight-line: the first axis of largest e on a tie; Σ e² over e > 0 in axis order */
+        double ex = fabs(x[0]) - h[0], ey = fabs(x[1]) - h[1], ez = fabs(x[2]) - h[2];
+        int face = ey > ex ? 1 : 0;
+        double worst = face ? ey : ex;
+        face = ez > worst ? 2 : face;
+        worst = ez > worst ? ez : worst;
         if (worst > 0.0) {
-            out = sqrt(out);
-            double inv = 1.0 / out;
-            for (int i = 0; i < 3; i++)
-                g[i] = e[i] > 0.0 ? s[i] * e[i] * inv : 0.0;
+            double px = ex > 0.0 ? ex : 0.0, py = ey > 0.0 ? ey : 0.0, pz = ez > 0.0 ? ez : 0.0;
+            double out = sqrt(px * px + py * py + pz * pz), inv = 1.0 / out;
+            g[0] = ex > 0.0 ? (x[0] < 0.0 ? -ex : ex) * inv : 0.0;
+            g[1] = ey > 0.0 ? (x[1] < 0.0 ? -ey : ey) * inv : 0.0;
+            g[2] = ez > 0.0 ? (x[2] < 0.0 ? -ez : ez) * inv : 0.0;
             return out;
         }
         g[0] = g[1] = g[2] = 0.0;
-        g[face] = s[face];
+        g[face] = x[face] < 0.0 ? -1.0 : 1.0;
         return worst;
     }
     case SPHERE: {
@@ -666,6 +664,13 @@ int cd_distances(const Model *m, const double *q, int count, const int *idx, dou
 
 #define BOUND_SLACK 1e-9 /* [m] a bound must exceed the least so far by this (rounding) to skip */
 
+/* A float ≥ x (x a double, not −inf): y = x + |x| 2⁻²² + 2⁻¹⁰⁰ rounds to the nearest float,
+   which is ≥ y − |y| 2⁻²⁴ > x (the double sum's own rounding is 2⁻⁵³ relative). */
+static inline float up32(double x)
+{
+    return (float)(x + fabs(x) * 0x1p-22 + 0x1p-100);
+}
+
 /* The minimizer found so far of one exact pair: its distance (the clip far before any), proxy
    pair (−1: none) and unit normal g (base frame: ∇φ_k for a world pair, c_s − c_t normalized
    for a self pair). */
@@ -795,6 +800,53 @@ static inline double self_row(const Model *m, const Work *w, int s, int t, doubl
     return r - m->sphere_radius[s] - m->sphere_radius[t];
 }
 
+/* The projections p_i = u·c_i − r_i (lowest: α) or u·c_i + r_i (else: β) of spheres i < n (SoA x,
+   y, z, r; n ≥ 1) at out[i], and the first i attaining the least (lowest) or the greatest of
+   them; *top gets that value. Two spheres per SSE2 register where the compiler has them (lanes
+   of even and odd i; a tie between them goes to the smaller i), the plain loop otherwise: the
+   same operations in the same order, so p_i is as the scalar expression rounds it. */
+static int project(int n, const double *restrict x, const double *restrict y, const double *restrict z,
+                   const double *restrict r, const double *u, int lowest, double *restrict out, double *top)
+{
+    int i = 0, at = 0;
+    double ext = lowest ? INFINITY : -INFINITY;
+#ifdef __SSE2__
+    if (n >= 2) {
+        __m128d U0 = _mm_set1_pd(u[0]), U1 = _mm_set1_pd(u[1]), U2 = _mm_set1_pd(u[2]), E = _mm_set1_pd(ext);
+        __m128d idx = _mm_set_pd(1.0, 0.0), two = _mm_set1_pd(2.0), A = _mm_setzero_pd();
+        for (; i + 1 < n; i += 2) {
+            __m128d v = _mm_add_pd(_mm_mul_pd(U0, _mm_loadu_pd(x + i)), _mm_mul_pd(U1, _mm_loadu_pd(y + i)));
+            v = _mm_add_pd(v, _mm_mul_pd(U2, _mm_loadu_pd(z + i)));
+            v = lowest ? _mm_sub_pd(v, _mm_loadu_pd(r + i)) : _mm_add_pd(v, _mm_loadu_pd(r + i));
+            _mm_storeu_pd(out + i, v);
+            __m128d better = lowest ? _mm_cmplt_pd(v, E) : _mm_cmpgt_pd(v, E);
+            A = _mm_or_pd(_mm_and_pd(better, idx), _mm_andnot_pd(better, A));
+            E = lowest ? _mm_min_pd(v, E) : _mm_max_pd(v, E);
+            idx = _mm_add_pd(idx, two);
+        }
+        double e2[2], a2[2];
+        _mm_storeu_pd(e2, E);
+        _mm_storeu_pd(a2, A);
+        int second = lowest ? e2[1] < e2[0] : e2[1] > e2[0];
+        if (e2[1] == e2[0])
+            second = a2[1] < a2[0];
+        ext = e2[second];
+        at = (int)a2[second];
+    }
+#endif
+    for (; i < n; i++) {
+        double v = u[0] * x[i] + u[1] * y[i] + u[2] * z[i];
+        v = lowest ? v - r[i] : v + r[i];
+        out[i] = v;
+        if (lowest ? v < ext : v > ext) {
+            ext = v;
+            at = i;
+        }
+    }
+    *top = ext;
+    return at;
+}
+
 /* The least proxy distance of self pair e (spheres a0 … a1 − 1 against b0 … b1 − 1), clipped at
    far. For any unit u, ‖c_s − c_t‖ ≥ u·(c_s − c_t), so d_st ≥ α_s − β_t with α_s = u·c_s − r_s and
    β_t = u·c_t + r_t. The block is skipped when the balls (C_a, R_a), (C_b, R_b) holding the two
@@ -813,6 +865,7 @@ static void self_minimum(const Model *m, Work *w, int e, const double *Ca, const
     double dist = sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
     if (a1 == a0 || count == 0 || dist - ball[3] - ball[7] >= far + BOUND_SLACK)
         return;
+    double bottom, top; /* the least α, the greatest β */
     int s0 = a0, t0 = 0, warm = w->near ? (int)w->warm[e] - 1 - row0 : -1; /* the last call's minimizer */
     int start = warm >= 0 && warm < (a1 - a0) * count;
     if (start) { /* its normal is the second pass's u */
@@ -834,40 +887,62 @@ static void self_minimum(const Model *m, Work *w, int e, const double *Ca, const
             u[0] = u[1] = 0.0;
             u[2] = 1.0;
         }
-        for (int s = a0; s < a1; s++)
-            alpha[s] = u[0] * cx[s] + u[1] * cy[s] + u[2] * cz[s] - rad[s];
-        for (int t = 0; t < count; t++)
-            beta[t] = u[0] * cx[b0 + t] + u[1] * cy[b0 + t] + u[2] * cz[b0 + t] + rad[b0 + t];
+        s0 = a0 + project(a1 - a0, cx + a0, cy + a0, cz + a0, rad + a0, u, 1, alpha + a0, &bottom);
+        t0 = project(count, cx + b0, cy + b0, cz + b0, rad + b0, u, 0, beta, &top);
         if (pass)
             break;
-        for (int s = a0 + 1; s < a1; s++)
-            s0 = alpha[s] < alpha[s0] ? s : s0;
-        for (int t = 1; t < count; t++)
-            t0 = beta[t] > beta[t0] ? t : t0;
         double g[3], d0 = self_row(m, w, s0, b0 + t0, g);
         consider(best, d0, row0 + (s0 - a0) * count + t0, g);
         u[0] = cx[s0] - cx[b0 + t0];
         u[1] = cy[s0] - cy[b0 + t0];
         u[2] = cz[s0] - cz[b0 + t0];
     }
-    double top = -INFINITY;
-    for (int t = 0; t < count; t++)
-        top = beta[t] > top ? beta[t] : top;
-    double *ds = w->g; /* a row's distances, computed whole (branch-free, vectorized) */
-    const double *bx = cx + b0, *by = cy + b0, *bz = cz + b0, *rb = rad + b0;
+    /* A row's candidates, without square roots and in single precision: the row's distance
+       d = ‖v‖ − r_s − r_t (v = c_s − c_t, as self_row rounds it) is ≤ the least so far L only if
+       ‖v‖ ≤ τ = L + r_s + r_t + BOUND_SLACK (the slack exceeds d's rounding for lengths below
+       10⁶ m). In floats (u = 2⁻²⁴; c̃ = fl(c), |c̃ − c| ≤ u cmax per coordinate, cmax a bound on
+       every |coordinate| of both sides, from their balls) each difference is within 4u cmax, so
+       ‖ṽ‖ ≤ ‖v‖ + 7u cmax, and the sums of squares, the threshold τ̃ (from up32(L + r_s +
+       BOUND_SLACK + M) + fl(r_t)) and τ̃|τ̃| round by at most 4u relative each: with
+       M = 2⁻²⁰ (cmax + |L| + 2 rmax) + 1e-9 ≥ 7u cmax (1 + 2u) + u r_t + 4u τ, every row with
+       d ≤ L has fl(ṽ²) ≤ fl(τ̃|τ̃|). self_row then decides. Four columns per SSE register where
+       the compiler has them, the plain loop (the same float operations) for the rest. */
+    double cmax = fabs(Ca[0]) > fabs(Ca[1]) ? fabs(Ca[0]) : fabs(Ca[1]);
+    cmax = (fabs(Ca[2]) > cmax ? fabs(Ca[2]) : cmax) + ball[3];
+    for (int i = 0; i < 3; i++)
+        cmax = fabs(Cb[i]) + ball[7] > cmax ? fabs(Cb[i]) + ball[7] : cmax;
+    double rmax = ball[3] > ball[7] ? ball[3] : ball[7];
+    const float *fx = w->cf, *fy = fx + S, *fz = fy + S, *fr = fz + S;
+    const float *bx = fx + b0, *by = fy + b0, *bz = fz + b0, *rb = fr + b0;
     for (int s = a0; s < a1; s++) {
-        if (alpha[s] - top > best->least + BOUND_SLACK)
+        double least = best->least;
+        if (alpha[s] - top > least + BOUND_SLACK)
             continue;
-        double sx = cx[s], sy = cy[s], sz = cz[s], rs = rad[s];
-        for (int t = 0; t < count; t++) { /* as self_block (the same rounding) */
-            double vx = sx - bx[t], vy = sy - by[t], vz = sz - bz[t];
-            ds[t] = sqrt(vx * vx + vy * vy + vz * vz) - rs - rb[t];
+        double M = 0x1p-20 * (cmax + fabs(least) + 2.0 * rmax) + 1e-9;
+        float sx = fx[s], sy = fy[s], sz = fz[s], reach = up32(least + rad[s] + BOUND_SLACK + M);
+        int t = 0;
+#ifdef __SSE2__
+        __m128 SX = _mm_set1_ps(sx), SY = _mm_set1_ps(sy), SZ = _mm_set1_ps(sz), RE = _mm_set1_ps(reach);
+        __m128 ABS = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
+        for (; t + 3 < count; t += 4) {
+            __m128 vx = _mm_sub_ps(SX, _mm_loadu_ps(bx + t)), vy = _mm_sub_ps(SY, _mm_loadu_ps(by + t));
+            __m128 vz = _mm_sub_ps(SZ, _mm_loadu_ps(bz + t)), tau = _mm_add_ps(RE, _mm_loadu_ps(rb + t));
+            __m128 v2 = _mm_add_ps(_mm_add_ps(_mm_mul_ps(vx, vx), _mm_mul_ps(vy, vy)), _mm_mul_ps(vz, vz));
+            int hit = _mm_movemask_ps(_mm_cmple_ps(v2, _mm_mul_ps(tau, _mm_and_ps(tau, ABS))));
+            for (int l = 0; hit; l++, hit >>= 1)
+                if (hit & 1) {
+                    double g[3], d = self_row(m, w, s, b0 + t + l, g);
+                    consider(best, d, row0 + (s - a0) * count + t + l, g);
+                }
         }
-        for (int t = 0; t < count; t++)
-            if (ds[t] <= best->least) {
+#endif
+        for (; t < count; t++) {
+            float vx = sx - bx[t], vy = sy - by[t], vz = sz - bz[t], tau = reach + rb[t];
+            if (vx * vx + vy * vy + vz * vz <= tau * fabsf(tau)) {
                 double g[3], d = self_row(m, w, s, b0 + t, g);
                 consider(best, d, row0 + (s - a0) * count + t, g);
             }
+        }
     }
 }
 
@@ -1037,39 +1112,41 @@ static inline void finish(const Model *m, Work *w, const Call *c, int r, int e, 
 }
 
 /* Supporting-plane bounds of one body's spheres (c_i, r_i), i < na, against K objects side by
-   side: b_ki = a_k + g_k·c_i − r_i, stored at bound[i K + k], with per object the least bound
-   least[k] and the first sphere attaining it arg[k]. The spheres come as sp[10 i …] = (x, x,
-   y, y, z, z, r, r, i, i); the objects two at a time in SSE2 registers where the compiler has
-   them (x86-64 always does; the plain loop is the same arithmetic). K is even. */
-static __attribute__((noinline)) void plane_bounds(int na, int K, const double *restrict sp, const double *restrict a,
-                                                   const double *restrict gx, const double *restrict gy,
-                                                   const double *restrict gz, double *restrict bound,
-                                                   double *restrict least, double *restrict arg)
+   side, in single precision: b_ki = a_k + g_k·c_i − r_i, stored at bound[i K + k], with per
+   object the least bound least[k] and the first sphere attaining it arg[k]. The spheres come as
+   sp[20 i …] = (x ×4, y ×4, z ×4, r ×4, i ×4); the objects four at a time in SSE2 registers where
+   the compiler has them (x86-64 always does; the plain loop is the same arithmetic). K is a
+   multiple of 4. The bounds only choose which rows are evaluated in double precision (world_run
+   allows for their rounding: plane_margin). */
+static __attribute__((noinline)) void plane_bounds(int na, int K, const float *restrict sp, const float *restrict a,
+                                                   const float *restrict gx, const float *restrict gy,
+                                                   const float *restrict gz, float *restrict bound,
+                                                   float *restrict least, float *restrict arg)
 {
 #ifdef __SSE2__
-    for (int k = 0; k < K; k += 2) {
-        __m128d A = _mm_loadu_pd(a + k), X = _mm_loadu_pd(gx + k), Y = _mm_loadu_pd(gy + k);
-        __m128d Z = _mm_loadu_pd(gz + k), lo = _mm_set1_pd(INFINITY), at = _mm_setzero_pd();
+    for (int k = 0; k < K; k += 4) {
+        __m128 A = _mm_loadu_ps(a + k), X = _mm_loadu_ps(gx + k), Y = _mm_loadu_ps(gy + k);
+        __m128 Z = _mm_loadu_ps(gz + k), lo = _mm_set1_ps(INFINITY), at = _mm_setzero_ps();
         for (int i = 0; i < na; i++) {
-            const double *t = sp + 10 * i;
-            __m128d v = _mm_add_pd(_mm_add_pd(A, _mm_mul_pd(X, _mm_loadu_pd(t))), _mm_mul_pd(Y, _mm_loadu_pd(t + 2)));
-            v = _mm_sub_pd(_mm_add_pd(v, _mm_mul_pd(Z, _mm_loadu_pd(t + 4))), _mm_loadu_pd(t + 6));
-            __m128d less = _mm_cmplt_pd(v, lo);
-            _mm_storeu_pd(bound + (long)i * K + k, v);
-            at = _mm_or_pd(_mm_and_pd(less, _mm_loadu_pd(t + 8)), _mm_andnot_pd(less, at));
-            lo = _mm_min_pd(v, lo);
+            const float *t = sp + 20 * i;
+            __m128 v = _mm_add_ps(_mm_add_ps(A, _mm_mul_ps(X, _mm_loadu_ps(t))), _mm_mul_ps(Y, _mm_loadu_ps(t + 4)));
+            v = _mm_sub_ps(_mm_add_ps(v, _mm_mul_ps(Z, _mm_loadu_ps(t + 8))), _mm_loadu_ps(t + 12));
+            __m128 less = _mm_cmplt_ps(v, lo);
+            _mm_storeu_ps(bound + (long)i * K + k, v);
+            at = _mm_or_ps(_mm_and_ps(less, _mm_loadu_ps(t + 16)), _mm_andnot_ps(less, at));
+            lo = _mm_min_ps(v, lo);
         }
-        _mm_storeu_pd(least + k, lo);
-        _mm_storeu_pd(arg + k, at);
+        _mm_storeu_ps(least + k, lo);
+        _mm_storeu_ps(arg + k, at);
     }
 #else
     for (int k = 0; k < K; k++) {
-        double lo = INFINITY, at = 0.0;
+        float lo = INFINITY, at = 0.0f;
         for (int i = 0; i < na; i++) {
-            const double *t = sp + 10 * i;
-            double v = a[k] + gx[k] * t[0] + gy[k] * t[2] + gz[k] * t[4] - t[6];
+            const float *t = sp + 20 * i;
+            float v = a[k] + gx[k] * t[0] + gy[k] * t[4] + gz[k] * t[8] - t[12];
             bound[(long)i * K + k] = v;
-            at = v < lo ? t[8] : at;
+            at = v < lo ? t[16] : at;
             lo = v < lo ? v : lo;
         }
         least[k] = lo;
@@ -1078,58 +1155,83 @@ static __attribute__((noinline)) void plane_bounds(int na, int K, const double *
 #endif
 }
 
-/* hit[k] = how many of the bounds bound[i K + k], i < na, are ≤ thr[k] (K even). */
-static __attribute__((noinline)) void bound_hits(int na, int K, const double *restrict bound,
-                                                 const double *restrict thr, double *restrict hit)
+/* hit[k] = how many of the bounds bound[i K + k], i < na, are ≤ thr[k] (K a multiple of 4). */
+static __attribute__((noinline)) void bound_hits(int na, int K, const float *restrict bound, const float *restrict thr,
+                                                 int *restrict hit)
 {
 #ifdef __SSE2__
-    for (int k = 0; k < K; k += 2) {
-        __m128d t = _mm_loadu_pd(thr + k);
+    for (int k = 0; k < K; k += 4) {
+        __m128 t = _mm_loadu_ps(thr + k);
         __m128i count = _mm_setzero_si128(); /* a lane's mask is −1 where the bound is ≤ thr */
         for (int i = 0; i < na; i++)
-            count = _mm_sub_epi64(count, _mm_castpd_si128(_mm_cmple_pd(_mm_loadu_pd(bound + (long)i * K + k), t)));
-        long long c[2];
-        _mm_storeu_si128((__m128i *)c, count);
-        hit[k] = (double)c[0];
-        hit[k + 1] = (double)c[1];
+            count = _mm_sub_epi32(count, _mm_castps_si128(_mm_cmple_ps(_mm_loadu_ps(bound + (long)i * K + k), t)));
+        _mm_storeu_si128((__m128i *)(hit + k), count);
     }
 #else
     for (int k = 0; k < K; k++) {
-        hit[k] = 0.0;
+        hit[k] = 0;
         for (int i = 0; i < na; i++)
             hit[k] += bound[(long)i * K + k] <= thr[k];
     }
 #endif
 }
 
+/* How far a bound of plane_bounds can be below or above the one in real arithmetic from the same
+   doubles: each single-precision bound a + g_x x + g_y y + g_z z − r rounds seven times (the four
+   conversions of its operands a, g, c to float are exact for none of them, then three products
+   and four sums: at most 7 rounding steps on any term), so with u = 2⁻²⁴ it is within
+   γ₇ Σ|terms| ≤ 7u/(1 − 7u) (|a| + ‖g‖₁ max_i ‖c_i‖_∞ + max_i r_i) of the real value, and
+   7u/(1 − 7u) < 4.2e-7 < 2⁻²⁰. Σ|terms| bounds each term's magnitude over the body's spheres
+   (cmax = max_i ‖c_i‖_∞, rmax = max_i r_i). */
+static inline double plane_margin(double a, const double *g, double cmax, double rmax)
+{
+    return 0x1p-20 * (fabs(a) + (fabs(g[0]) + fabs(g[1]) + fabs(g[2])) * cmax + rmax);
+}
+
 /* The world pairs e0 … e0 + K − 1 (rows r0 … of the call) of one body (spheres a0 … a1 − 1, the
    ball (C, radius) holding them) against objects of one solid each, side by side. φ_k is convex
    and g_k a (sub)gradient of it at C, so φ_k(c_i) − r_i ≥ φ_k(C) + g_k·(c_i − C) − r_i (the
    supporting plane of world_minimum). Per object: φ_k and g_k at C; an object whose ball bound
-   φ_k(C) − radius is ≥ far is clipped; the others' planes bound every sphere (plane_bounds); the
-   sphere of least bound is evaluated; then the other spheres whose bound is not above the least
-   distance so far (bound_hits counts them: usually none). */
+   φ_k(C) − radius is ≥ far is clipped; the others' planes bound every sphere (plane_bounds, in
+   single precision: a bound counts as its value less plane_margin); the sphere of least bound is
+   evaluated; then the other spheres whose bound is not above the least distance so far
+   (bound_hits counts them: usually none). */
 static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, int K, int rows, const double *C,
                       double radius)
 {
     const int *B = m->exact_block + 5 * e0;
     int S = m->n_spheres, E = m->n_exact + 2, a0 = B[1], na = B[2] - B[1], live = 0;
     const double *cx = w->c + a0, *cy = w->c + S + a0, *cz = w->c + 2 * S + a0, *rad = m->sphere_radius + a0;
-    double far = c->far, *a = w->run, *gx = a + E, *gy = gx + E, *gz = gy + E;
-    double *least = gz + E, *arg = least + E, *hit = arg + E, *which = hit + E, *sp = which + E;
-    Best *best = (Best *)(sp + 10 * S); /* each live object's minimizer so far */
-    double *bound = (double *)(best + E); /* na × (live, padded) */
+    int F = E + 2; /* ≥ the objects padded to a multiple of 4 */
+    double far = c->far, *margin = w->run, *which = margin + E;
+    float *a = (float *)(which + E), *gx = a + F, *gy = gx + F, *gz = gy + F, *least = gz + F, *arg = least + F;
+    float *thr = arg + F, *sp = thr + 2 * F; /* 20 floats per sphere, after the hits */
+    int *hit = (int *)(thr + F);
+    Best *best = (Best *)(sp + 20 * S); /* each live object's minimizer so far */
+    float *bound = (float *)(best + E);           /* na × (live, padded) */
     double *jx = w->rows, *jy = jx + E, *jz = jy + E, *nx = jz + E, *ny = nx + E, *nz = ny + E;
-    for (int k = 0; k < K + 1; k++)
-        jx[k] = jy[k] = jz[k] = nx[k] = ny[k] = nz[k] = 0.0;
+    jx[K] = jy[K] = jz[K] = nx[K] = ny[K] = nz[K] = 0.0; /* the padding of jacobian_rows' pairs */
     for (int i = 0; i < na; i++) {
-        double *t = sp + 10 * i;
-        t[0] = t[1] = cx[i];
-        t[2] = t[3] = cy[i];
-        t[4] = t[5] = cz[i];
-        t[6] = t[7] = rad[i];
-        t[8] = t[9] = (double)i;
+        float *t = sp + 20 * i;
+#ifdef __SSE2__
+        _mm_storeu_ps(t, _mm_set1_ps((float)cx[i]));
+        _mm_storeu_ps(t + 4, _mm_set1_ps((float)cy[i]));
+        _mm_storeu_ps(t + 8, _mm_set1_ps((float)cz[i]));
+        _mm_storeu_ps(t + 12, _mm_set1_ps((float)rad[i]));
+        _mm_storeu_ps(t + 16, _mm_set1_ps((float)i));
+#else
+        for (int l = 0; l < 4; l++) {
+            t[l] = (float)cx[i];
+            t[4 + l] = (float)cy[i];
+            t[8 + l] = (float)cz[i];
+            t[12 + l] = (float)rad[i];
+            t[16 + l] = (float)i;
+        }
+#endif
     }
+    /* the ball holds the spheres: ‖c_i‖∞ ≤ ‖C‖∞ + radius and r_i ≤ radius (plane_margin) */
+    double cmax = fabs(C[0]) > fabs(C[1]) ? fabs(C[0]) : fabs(C[1]);
+    cmax = (fabs(C[2]) > cmax ? fabs(C[2]) : cmax) + radius;
     for (int k = 0; k < K; k++) {
         int solid = m->exact_block[5 * (e0 + k) + 3];
         const double *T = solid_frame(m, w, solid);
@@ -1139,51 +1241,55 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
         if (phi - radius >= far + BOUND_SLACK) {
             Best none = {far, -1, {0.0, 0.0, 0.0}};
             finish(m, w, c, r0 + k, e0 + k, rows, &none, 0);
+            jx[k] = jy[k] = jz[k] = nx[k] = ny[k] = nz[k] = 0.0; /* its row: 0 */
             continue;
         }
         mat_vec(T, gl, g);
-        a[live] = phi - g[0] * C[0] - g[1] * C[1] - g[2] * C[2];
-        gx[live] = g[0];
-        gy[live] = g[1];
-        gz[live] = g[2];
+        double base = phi - g[0] * C[0] - g[1] * C[1] - g[2] * C[2];
+        a[live] = (float)base;
+        gx[live] = (float)g[0];
+        gy[live] = (float)g[1];
+        gz[live] = (float)g[2];
+        margin[live] = plane_margin(base, g, cmax, radius);
         which[live++] = (double)k;
     }
-    int even = live + (live & 1);
-    a[live] = INFINITY; /* the padding to an even count */
-    gx[live] = gy[live] = gz[live] = 0.0;
-    plane_bounds(na, even, sp, a, gx, gy, gz, bound, least, arg);
+    int padded = (live + 3) & ~3;
+    for (int l = live; l < padded; l++) { /* the padding to a multiple of 4 */
+        a[l] = INFINITY;
+        gx[l] = gy[l] = gz[l] = 0.0f;
+    }
+    plane_bounds(na, padded, sp, a, gx, gy, gz, bound, least, arg);
     for (int l = 0; l < live; l++) {
         int e = e0 + (int)which[l], first = (int)arg[l], solid = m->exact_block[5 * e + 3];
         Best *b = best + l;
         b->least = far;
         b->arg = -1;
         b->g[0] = b->g[1] = b->g[2] = 0.0;
-        if (least[l] < far + BOUND_SLACK) {
+        if ((double)least[l] - margin[l] < far + BOUND_SLACK) {
             double g[3], dist = world_row(m, w, a0 + first, solid, g);
             consider(b, dist, m->exact_proxy[e] + first, g);
         }
-        least[l] = b->least + BOUND_SLACK; /* the threshold: the least so far, or far */
+        thr[l] = up32(b->least + BOUND_SLACK + margin[l]); /* the threshold: the least so far, or far */
     }
-    least[live] = -INFINITY;
-    bound_hits(na, even, bound, least, hit);
+    for (int l = live; l < padded; l++)
+        thr[l] = -INFINITY;
+    bound_hits(na, padded, bound, thr, hit);
     for (int l = 0; l < live; l++) {
         int k = (int)which[l], e = e0 + k, first = (int)arg[l], solid = m->exact_block[5 * e + 3];
         Best *b = best + l;
-        for (int i = 0; hit[l] > 1.0 && i < na; i++) /* besides the first, a sphere whose bound is ≤ d* */
-            if (i != first && bound[(long)i * even + l] <= b->least + BOUND_SLACK) {
+        for (int i = 0; hit[l] > 1 && i < na; i++) /* besides the first, a sphere whose bound is ≤ d* */
+            if (i != first && (double)bound[(long)i * padded + l] - margin[l] <= b->least + BOUND_SLACK) {
                 double h[3], d = world_row(m, w, a0 + i, solid, h);
                 consider(b, d, m->exact_proxy[e] + i, h);
             }
         finish(m, w, c, r0 + k, e, rows, b, 0);
-        if (b->arg >= 0) { /* the minimizer's centre and normal (rows left out: 0) */
-            int at = m->pair_a[b->arg];
-            jx[k] = w->c[at];
-            jy[k] = w->c[S + at];
-            jz[k] = w->c[2 * S + at];
-            nx[k] = b->g[0];
-            ny[k] = b->g[1];
-            nz[k] = b->g[2];
-        }
+        int at = b->arg >= 0 ? m->pair_a[b->arg] : 0; /* the minimizer's centre and normal (none: 0) */
+        jx[k] = b->arg >= 0 ? w->c[at] : 0.0;
+        jy[k] = b->arg >= 0 ? w->c[S + at] : 0.0;
+        jz[k] = b->arg >= 0 ? w->c[2 * S + at] : 0.0;
+        nx[k] = b->g[0];
+        ny[k] = b->g[1];
+        nz[k] = b->g[2];
     }
     if (c->J)
         jacobian_rows(w, K, jx, jy, jz, nx, ny, nz, 0, m->sphere_joint[a0], 1.0, c->J + r0, rows);
@@ -1232,6 +1338,13 @@ int cd_signed_distances(const Model *m, const Call *c)
     if (c->J) {
         memset(c->J, 0, (size_t)rows * m->n * sizeof(double));
         screws(m, &w);
+    }
+    int S = m->n_spheres;
+    for (int i = 0; i < S; i++) { /* the spheres in single precision (self_minimum's filter) */
+        w.cf[i] = (float)w.c[i];
+        w.cf[S + i] = (float)w.c[S + i];
+        w.cf[2 * S + i] = (float)w.c[2 * S + i];
+        w.cf[3 * S + i] = (float)m->sphere_radius[i];
     }
     for (int r = 0; r < rows;) {
         int e = c->idx ? c->idx[r] : r;
