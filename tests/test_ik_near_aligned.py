@@ -186,3 +186,14 @@ def test_known_miss_two_family_joints_on_limits(rounded):  # noqa: F811
     u_ref = u.copy()
     u_ref[0] = 0.81141489
     aligned_check(rounded, (7, 1e-6, 3, u, {1: 1e-6, 3: -0.0}, np.array([1, 0, 1, 0, 0, 0, 0]), u_ref, None))
+
+
+@pytest.mark.xfail(strict=True, reason="open: θ1 on its limit with the shoulder triple aligned")
+def test_known_miss_shoulder_on_limit(rounded):  # noqa: F811
+    """Found by test_nearest_at_aligned_axes_many: 7 decimals, 1e-6 m offsets, θ1 on its upper limit.
+
+    θ2 = 1e-6, θ4 = 0: nearest answers 1.850 from q_ref, q is at 1.816.
+    """
+    u = np.array([0.9375, 0.5, 0.9375, 0.5, 0.125, 0.75, 0.5])
+    u_ref = np.array([0.75, 0.5, 0.9375, 0.5, 0.125, 0.5, 0.5])
+    aligned_check(rounded, (7, 1e-6, 3, u, {1: 1e-6, 3: -0.0}, np.array([1, 0, 0, 0, 0, 0, 0]), u_ref, None))
