@@ -322,14 +322,13 @@ def test_stretched_and_aligned_poses_get_a_verified_nearest(rounded, case):
     assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
 
 
-@pytest.mark.xfail(
-    strict=True, reason="the nearest of a stretched, aligned pose is not always the global one"
-)
 def test_stretched_and_aligned_nearest_is_global_known_miss(rounded):
-    """A held-out pose (θ2 = θ6 = 0, θ4 = 1.7e-7) where nearest returns a solution 2.62 from q_ref.
+    """A held-out pose (θ2 = θ6 = 0, θ4 = 1.7e-7) where nearest returned a solution 2.62 from q_ref.
 
-    The pose came from a configuration 2.34 from q_ref: the chain family's seeds and the
-    ψ candidates both settle farther (the remaining defect of issue 18's SRS family).
+    The pose came from a configuration 2.34 from q_ref. The pose fixes θ4 only to ~2 % there
+    (1 − |K/ρ4| = 1.5e-14 to a few ulp): at the closed form's θ4 no ψ aligns both triples, at q's
+    θ4 (within that band) both are aligned at once and the two pairs θ1 + θ3, θ5 + θ7 are free.
+    The truth, written here: the nearest members of both pair families, with q's other joints.
     """
     arm, ik = rounded(None)
     q = np.array(
@@ -356,4 +355,12 @@ def test_stretched_and_aligned_nearest_is_global_known_miss(rounded):
     )
     T = arm.fk(q)
     qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
     assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
+    member = q.copy()
+    for i, k in ((0, 2), (4, 6)):  # each pair: x + y = q_i + q_k nearest (r_i, r_k), x = (r_i + s − r_k)/2
+        s = q[i] + q[k]
+        member[i] = 0.5 * (q_ref[i] + s - q_ref[k])
+        member[k] = s - member[i]
+    assert in_limits(arm, member) and pose_error(arm, member, T) <= 1e-14  # a solution: both pairs aligned
+    assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(member - q_ref) + slack(arm, qn, T) + 1e-9

@@ -27,7 +27,7 @@ from planner._checks import (
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.interval_sets import merge_intervals
 from planner.ik.polish import Polisher
-from planner.ik.srs import family, search
+from planner.ik.srs import corner, family, search
 from planner.ik.srs.arm_angle import BRANCHES, TAU_MARGIN, ArmAngleForm, rotation
 from planner.ik.srs.intervals import LIMIT_TOL, assemble, feasible_cells
 from planner.ik.srs.native import compiled_for
@@ -56,6 +56,7 @@ _EXACT = 1e-14  # ... and everywhere on an arm whose misfit (SrsParams.misfit) e
 _STARTS = 12  # the most candidates _multistart descends from
 _FAMILY_TOL = 1e-12  # m and rad: ‖e‖ an aligned family's member must be polished to
 _SEED_REACH = 1e-2  # rad (weighted norm): _with_families polishes seeds at most this farther than the answer
+_CORNER_ZOOMED = 4  # _with_corner zooms the nearest this many rows over (θ4, s) jointly
 _REF_PATIENCE = 20  # _multistart's Newton from q_ref: iterations without halving the error before it stops
 _SETTLE_PATIENCE = 200  # _settled's last Newton from a seed: iterations without halving the error
 
@@ -374,8 +375,58 @@ class SrsIK:
         if self._near[0] <= search.FAMILY_GAP:
             found = self._with_families(T, ref, w, found)
         if self._near[1] <= search.FAMILY_GAP and self._chains:
-            found = self._with_chains(T, ref, w, found)
+            found = self._with_chains(T, ref, w, self._with_corner(T, ref, w, found))
         return found
+
+    def _with_corner(self, T, ref, w, found):
+        """(q, b, ψ): ``found`` or, when nearer ref, the nearest of the corner search.
+
+        Near the stretched elbow the arm angle ψ resolves the outer angles poorly where a
+        triple is near aligned; :func:`planner.ik.srs.corner.nearest` searches the same
+        solutions by the shoulder sum s = θ1 + σ θ3 instead (exact rows, every elbow angle
+        the pose allows: θ4 ± τ), per aligned (θ2, θ6) pair of the chains. Its rows are checked
+        by :meth:`_passes`; the nearest one that passes replaces ``found`` when nearer in the
+        weighted norm (``found`` None: any that passes).
+        """
+        ps = self.form.setup(T[None])
+        if not ps.exists[0]:
+            return found
+        best = math.inf if found is None else float(w @ (found[0] - ref) ** 2)
+        band = TAU_MARGIN * float(ps.tau[0])
+        rows = []
+        # the elbow angles: the closed form's, and unsnapped (1 − |K/ρ4| ≤ 1e-14 is taken as
+        # stretched there; the pose still tells the elbow's bend apart from 0 above rounding)
+        half = math.acos(min(max(float(ps.reach[0]), -1.0), 1.0))
+        delta = self.form._delta4
+        elbows = {float(_wrap_pi(x)) for x in (*ps.theta4[0].tolist(), delta + half, delta - half)}
+        for mu in {(float(c.q[1]), float(c.q[5])) for c in self._chains}:
+            form = corner.Corner(self.form, mu)
+            zeros: list = []
+            for theta4 in sorted(elbows):
+                rows += corner.nearest(
+                    form, T, theta4, self.lower, self.upper, ref, w, tol=LIMIT_TOL, band=band, zeros=zeros
+                )
+            done = sorted(elbows)
+            for theta4 in zeros:  # the elbow angles where a triple aligns exactly: scanned too
+                if min(abs(theta4 - x) for x in done) > 1e-3 * abs(theta4) + 1e-15:
+                    done.append(theta4)
+                    rows += corner.nearest(
+                        form, T, theta4, self.lower, self.upper, ref, w, tol=LIMIT_TOL, band=0.0
+                    )
+            if rows:
+                R = np.array(rows)
+                near = R[np.argsort((w * (R - ref) ** 2).sum(-1))[:_CORNER_ZOOMED]]
+                rows += corner.refine(form, T, near, self.lower, self.upper, ref, w, tol=LIMIT_TOL, band=band)
+        if not rows:
+            return found
+        Q = np.array(rows)
+        d = (w * (Q - ref) ** 2).sum(-1)
+        d[~self._passes(T[None], Q[None])[0]] = np.inf
+        k = int(np.argmin(d))
+        if not d[k] < best:
+            return found
+        psi, b = self.arm_angle(Q[k])
+        return Q[k], b, psi
 
     def _settled(self, T, seed, ref, w) -> np.ndarray | None:
         """Return ``seed`` polished onto T (Newton, else Gauss–Newton) and descended toward ref, or None.
@@ -428,7 +479,7 @@ class SrsIK:
         exactly singular the closed form's candidates may miss it by more than 1e-9 (e.g.
         θ2, θ6 = 0 with the elbow stretched to 1e-7); an answer found here passes the same check.
         """
-        found = self._with_chains(T, ref, w, None) if self._chains else None
+        found = self._with_chains(T, ref, w, self._with_corner(T, ref, w, None)) if self._chains else None
         p = self._settled(T, np.clip(ref, self.lower, self.upper), ref, w)
         if p is not None and (found is None or float(w @ (p - ref) ** 2) < float(w @ (found[0] - ref) ** 2)):
             psi, b = self.arm_angle(p)
