@@ -299,7 +299,7 @@ def _argmin_eps(corner: Corner, T, theta4: float, s0: float, h: float, key: str)
 
 
 def _vector(corner: Corner, T, theta4: float, s: float, key: str) -> np.ndarray:
-    """Return the smooth coordinate ε n (2,) of the shoulder (``key`` "eps") or wrist ("eps_w") in (b, a × b)."""
+    """Return ε n (2,) of the shoulder (``key`` "eps") or wrist ("eps_w") in the basis (b, a × b)."""
     c = corner.parts(T, theta4, np.array([s]))
     e, ang = float(c[key][0]), float(c["ni" if key == "eps" else "ni_w"][0])
     return np.array([e * math.cos(ang), e * math.sin(ang)])
