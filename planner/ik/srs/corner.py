@@ -208,19 +208,18 @@ def nearest(
     c = corner.parts(T, theta4, s)
     extra: list = []
     found: list = []
-    for key in ("eps", "eps_w"):
-        e = c[key]
-        for m in (int(np.argmin(e)),):  # |ε n| over s: the distance of a circle's points from 0 (one minimum)
-            centre = _argmin_eps(corner, T, theta4, float(s[m]), h, key)
-            offsets = h * 0.5 ** np.arange(_EVENT_STEPS)
-            extra += [centre, *(centre + offsets), *(centre - offsets)]
-            zero = _zero_of(corner, T, theta4, centre, key, band)
-            if zero is not None:  # and its mirror: the elbow bent the other way, s turned by π
-                mirror = _zero_of(corner, T, -zero[0], zero[1] + math.pi, key, band, centre=-theta4)
-                for th, s_z in (zero, mirror) if mirror is not None else (zero,):
-                    found += list(configurations(corner, T, th, s_z, lower, upper, ref, w)[0])
-                    if zeros is not None:
-                        zeros.append(th)
+    # |ε n| over s: the distance of a circle's points from 0 (about), one minimum each
+    centres = _argmins(corner, T, theta4, (float(s[np.argmin(c["eps"])]), float(s[np.argmin(c["eps_w"])])), h)
+    for key, centre in zip(("eps", "eps_w"), centres, strict=True):
+        offsets = h * 0.5 ** np.arange(_EVENT_STEPS)
+        extra += [centre, *(centre + offsets), *(centre - offsets)]
+        zero = _zero_of(corner, T, theta4, centre, key, band)
+        if zero is not None:  # and its mirror: the elbow bent the other way, s turned by π
+            mirror = _zero_of(corner, T, -zero[0], zero[1] + math.pi, key, band, centre=-theta4)
+            for th, s_z in (zero, mirror) if mirror is not None else (zero,):
+                found += list(configurations(corner, T, th, s_z, lower, upper, ref, w)[0])
+                if zeros is not None:
+                    zeros.append(th)
     s = np.sort(np.concatenate([s, np.remainder(np.array(extra) + math.pi, _TWO_PI) - math.pi]))
     s = s[np.concatenate([[True], np.diff(s) > 0.0])]
     Q = configurations(corner, T, theta4, s, lower, upper, ref, w)
@@ -254,7 +253,7 @@ def nearest(
 
 
 def refine(corner: Corner, T, rows, lower, upper, ref, w, *, tol: float, band: float) -> list[np.ndarray]:
-    """Return rows (k, 7) zoomed from each of ``rows`` over (θ4, s) jointly, all nine modes.
+    """Return rows (k, 7) zoomed from each of ``rows`` (k, 7) over (θ4, s) jointly, all nine modes.
 
     Where the pose fixes θ4 only to ``band``, the distance over the solutions can change fast
     with θ4 within it (both triples near aligned: which pairs sweep together depends on it).
@@ -262,40 +261,48 @@ def refine(corner: Corner, T, rows, lower, upper, ref, w, *, tol: float, band: f
     θ4 ± min(band, max(|θ4|, 1e-12)) / 8 and s ± 2π / GRID, each step around the nearest point
     so far (never moving θ4 beyond band of the row's), the bracket shrinking 4×.
     """
-    sig = corner.triples[0][4]
-    out = []
-    for q in rows:
-        t4, s0 = float(q[3]), float(q[0] + sig * q[2])
-        half = (min(band, max(abs(t4), 1e-12)) / 8.0, _TWO_PI / GRID)
-        centre, best = (t4, s0), _scores(q, lower, upper, ref, w, tol)
-        for _ in range(_ZOOMS):
-            u = np.linspace(-1.0, 1.0, 9)
-            th = np.clip(centre[0] + half[0] * u, t4 - band, t4 + band)
-            TH, S = np.meshgrid(th, centre[1] + half[1] * u, indexing="ij")
-            Q = configurations(corner, T, TH.ravel(), S.ravel(), lower, upper, ref, w)
-            D = _scores(Q, lower, upper, ref, w, tol)  # (81, 9)
-            p, m = np.unravel_index(int(np.argmin(D)), D.shape)
-            if D[p, m] < best:
-                best, q = D[p, m], Q[p, m]
-                centre = (float(TH.ravel()[p]), float(S.ravel()[p]))
-            half = (0.25 * half[0], 0.25 * half[1])
-        if np.isfinite(best):
-            out.append(np.clip(q, lower, upper))
-    return out
+    rows = np.asarray(rows, dtype=float).reshape(-1, 7)
+    k = rows.shape[0]
+    if not k:
+        return []
+    t4 = rows[:, 3].copy()
+    centre = np.stack([t4, rows[:, 0] + corner.triples[0][4] * rows[:, 2]], 1)  # (k, 2)
+    half = np.stack([np.minimum(band, np.maximum(np.abs(t4), 1e-12)) / 8.0, np.full(k, _TWO_PI / GRID)], 1)
+    best, out = _scores(rows, lower, upper, ref, w, tol), rows.copy()
+    u = np.linspace(-1.0, 1.0, 9)
+    for _ in range(_ZOOMS):
+        th = np.clip(centre[:, :1] + half[:, :1] * u, (t4 - band)[:, None], (t4 + band)[:, None])  # (k, 9)
+        TH = np.repeat(th, 9, axis=1)  # (k, 81): θ4 major
+        S = np.tile(centre[:, 1:] + half[:, 1:] * u, (1, 9))
+        Q = configurations(corner, T, TH.ravel(), S.ravel(), lower, upper, ref, w).reshape(
+            k, 81 * len(MODES), 7
+        )
+        D = _scores(Q, lower, upper, ref, w, tol)  # (k, 81 · 9)
+        j = np.argmin(D, axis=1)
+        better = D[np.arange(k), j] < best
+        best = np.where(better, D[np.arange(k), j], best)
+        out[better] = Q[np.arange(k), j][better]
+        p = j // len(MODES)
+        centre[better] = np.stack([TH[np.arange(k), p], S[np.arange(k), p]], 1)[better]
+        half *= 0.25
+    return list(np.clip(out[np.isfinite(best)], lower, upper))
 
 
-def _argmin_eps(corner: Corner, T, theta4: float, s0: float, h: float, key: str) -> float:
-    """Return the s within h of s0 where ε (``key``) is least, by zooming [rad]."""
-    lo, hi = s0 - h, s0 + h
-    best = s0
-    for _ in range(_ZOOMS + 4):
-        grid = np.linspace(lo, hi, _ZOOM)
-        e = corner.parts(T, theta4, grid)[key]
-        m = int(np.argmin(e))
-        best = float(grid[m])
-        step = (hi - lo) / (_ZOOM - 1)
+def _argmins(corner: Corner, T, theta4: float, starts: tuple[float, float], h: float) -> tuple[float, float]:
+    """Return the s within h of each start where ε (shoulder) and ε' (wrist) are least, by zooming [rad]."""
+    lo = np.array(starts) - h
+    hi = np.array(starts) + h
+    u = np.linspace(0.0, 1.0, 2 * _ZOOM)
+    best = np.array(starts, dtype=float)
+    for _ in range(_ZOOMS):
+        grid = lo[:, None] + (hi - lo)[:, None] * u  # (2, Z)
+        c = corner.parts(T, theta4, grid.ravel())
+        e = np.stack([c["eps"][: u.size], c["eps_w"][u.size :]])
+        m = np.argmin(e, axis=1)
+        best = grid[[0, 1], m]
+        step = (hi - lo) / (u.size - 1)
         lo, hi = best - step, best + step
-    return best
+    return float(best[0]), float(best[1])
 
 
 def _vector(corner: Corner, T, theta4: float, s: float, key: str) -> np.ndarray:
