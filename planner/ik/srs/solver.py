@@ -375,7 +375,9 @@ class SrsIK:
         if self._near[0] <= search.FAMILY_GAP:
             found = self._with_families(T, ref, w, found)
         if self._near[1] <= search.FAMILY_GAP and self._chains:
-            found = self._with_chains(T, ref, w, self._with_corner(T, ref, w, found))
+            if self._near[0] <= search.FAMILY_GAP:  # and a triple near aligned: the corner
+                found = self._with_corner(T, ref, w, found)
+            found = self._with_chains(T, ref, w, found)
         return found
 
     def _with_corner(self, T, ref, w, found):
