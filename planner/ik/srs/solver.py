@@ -481,7 +481,11 @@ class SrsIK:
         exactly singular the closed form's candidates may miss it by more than 1e-9 (e.g.
         θ2, θ6 = 0 with the elbow stretched to 1e-7); an answer found here passes the same check.
         """
-        found = self._with_chains(T, ref, w, self._with_corner(T, ref, w, None)) if self._chains else None
+        found = None
+        if self._chains:
+            if self._near[0] <= search.FAMILY_GAP:  # a triple near aligned too: the corner search
+                found = self._with_corner(T, ref, w, None)
+            found = self._with_chains(T, ref, w, found)
         p = self._settled(T, np.clip(ref, self.lower, self.upper), ref, w)
         if p is not None and (found is None or float(w @ (p - ref) ** 2) < float(w @ (found[0] - ref) ** 2)):
             psi, b = self.arm_angle(p)
