@@ -52,6 +52,8 @@ PAIRS = [
     ("NEWTON_ITERS", armar._NEWTON_ITERS),
     ("SAME_TOL", armar._SAME_TOL),
     ("PROBE_LEVELS", armar._PROBE_LEVELS),
+    ("REACH_PROBE", armar._REACH_PROBE),
+    ("EDGE_GAP", armar._EDGE_GAP),
     ("TWO_PI", closed_form._TWO_PI),
     ("SCANNED", closed_form._SCANNED),
     ("CLOSED", intervals._CLOSED),

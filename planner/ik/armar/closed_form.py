@@ -45,12 +45,15 @@ __all__ = [
     "conditioned_tol",
     "StretchedFamily",
     "branch_scalar",
+    "fold_member",
+    "is_fold",
     "scanned_margin",
     "solve_arrays",
     "solve_scalar",
     "stretch_gap",
     "stretch_tol",
     "stretched_family",
+    "within_limits",
     "wrist_center",
 ]
 
@@ -82,17 +85,20 @@ def conditioned_tol(s4: float) -> float:
 def clip_to_limits(q, lower, upper) -> list[float]:
     """Return q (7 angles) clipped into the limits, θ3 + θ5 kept where θ4 < 60°.
 
-    A θ3 (θ5) outside its range by δ is set to its limit and θ5 (θ3) moved by the opposite of
-    that change, as far as its own range allows: near the stretched elbow the two turn about
-    nearly one axis, the closed form's error lies along θ3 − θ5, and the pose changes by
-    δ · 2 sin(θ4 / 2) ≤ δ instead of δ (plain clipping; used for θ4 ≥ 60°).
+    Where θ3 or θ5 is outside its range, (θ3, θ5) moves along θ3 − θ5 (their sum Σ kept) to the
+    nearest point within both ranges, θ3 ∈ [max(l3, Σ − u5), min(u3, Σ − l5)], when there is
+    one (plain clipping otherwise): near the stretched elbow the two turn about nearly one
+    axis, the closed form's error lies along θ3 − θ5 (both can be outside, on opposite sides),
+    and a move δ along it changes the pose by δ · 2 sin(θ4 / 2) ≤ δ instead of δ (plain
+    clipping; used for θ4 ≥ 60°).
     """
     x = [min(max(v, lo), hi) for v, lo, hi in zip(q, lower, upper, strict=True)]
-    if q[3] < math.pi / 3:
-        for j, k in ((2, 4), (4, 2)):
-            d = x[j] - q[j]  # the change of joint j by clipping
-            if d != 0.0 and x[k] == q[k]:
-                x[k] = min(max(q[k] - d, lower[k]), upper[k])
+    if q[3] < math.pi / 3 and (x[2] != q[2] or x[4] != q[4]):
+        total = q[2] + q[4]
+        a, b = max(lower[2], total - upper[4]), min(upper[2], total - lower[4])
+        if a <= b:
+            x[2] = min(max(q[2], a), b)
+            x[4] = min(max(total - x[2], lower[4]), upper[4])
     return x
 
 
@@ -104,8 +110,11 @@ def wrist_center(T: np.ndarray, l_h: float) -> np.ndarray:
 def _elbow(lengths, w, th1: float):
     """Solve the shoulder and elbow at θ1, or return None where no elbow closes the chain.
 
-    Shoulder and elbow at θ1: (c1, s1, v_x, v_y, c4, s4, θ4, γ, δ) with θ2 = γ ± δ, or
-    None where no elbow closes the chain (ERRATA, θ1 route).
+    Shoulder and elbow at θ1: (c1, s1, v_x, v_y, c4, s4, θ4, γ, δ, band, cos γ, sin γ, cos δ,
+    sin δ) with θ2 = γ ± δ, or None where no elbow closes the chain (ERRATA, θ1 route).
+    ``band`` = (δ_min, δ_max), the δ with |cos δ − k/r| ≤ 1e-14: the rounding of k/r (see
+    :func:`fold_member`). The same operations as :func:`solve_arrays` and the compiled θ1
+    search (theta1_search.c): the three give the same floating-point values.
     """
     ls, lu, lf = lengths
     c1, s1 = math.cos(th1), math.sin(th1)
@@ -115,41 +124,59 @@ def _elbow(lengths, w, th1: float):
     c4 = (d2 - lu * lu - lf * lf) / (2.0 * lu * lf)
     a_ = c1 * wx + s1 * wy - ls
     b_ = -wz
-    rr = math.hypot(a_, b_)
+    rr = math.sqrt(a_ * a_ + b_ * b_)
     k = (d2 + lu * lu - lf * lf) / (2.0 * lu)
     if rr == 0.0 or abs(k) > rr * (1.0 + _EPS) or c4 > 1.0 + _EPS:
         return None
     c4 = max(-1.0, min(1.0, c4))
     s4 = math.sqrt(max(0.0, 1.0 - c4 * c4))
-    delta = math.acos(max(-1.0, min(1.0, k / rr)))
-    return c1, s1, vx, vy, c4, s4, math.acos(c4), math.atan2(b_, a_), delta
+    ratio = k / rr
+    cd = max(-1.0, min(1.0, ratio))
+    band = (math.acos(min(1.0, ratio + _EPS)), math.acos(max(-1.0, ratio - _EPS)))
+    sd = math.sqrt(max(0.0, 1.0 - cd * cd))
+    return (c1, s1, vx, vy, c4, s4, math.acos(c4), math.atan2(b_, a_), math.acos(cd), band,
+            a_ / rr, b_ / rr, cd, sd)  # fmt: skip
 
 
-def _forearm_and_wrist(lengths, w, R, elbow, th2: float, lower, upper):
-    """Solve θ3, θ5, θ6, θ7 for θ2, or return None outside the limits.
+def _forearm_and_wrist(lengths, w, R, elbow, s: int, lower, upper, d=None):
+    """Solve θ2, θ3, θ5, θ6, θ7 of branch s, or return None outside the limits.
 
-    θ3, θ5, θ6, θ7 for θ2 (already wrapped), each wrapped into its range; with ``upper``
-    a sequence of limits, None as soon as one of them is exceeded (``upper=None``: no test).
+    θ2 = γ + σδ (σ = +1 for s = 0, −1 for s = 1; δ replaced by ``d`` when given), θ3, θ5, θ6,
+    θ7, each wrapped into its range; with ``upper`` a sequence of limits, None as soon as one
+    of them is exceeded (``upper=None``: no test). cos θ2, sin θ2 come from the addition
+    formulas, cos θ3, sin θ3 from the arguments of its atan2.
     """
     _, lu, lf = lengths
     c1, s1, vx, vy, c4, s4 = elbow[:6]
-    wz = w[2]
+    gamma, cg, sg = elbow[7], elbow[10], elbow[11]
+    sig = 1.0 if s == 0 else -1.0
+    if d is None:
+        th2, cd, sd = gamma + sig * elbow[8], elbow[12], elbow[13]
+    else:
+        th2, cd, sd = gamma + sig * d, math.cos(d), math.sin(d)
+    th2 = _wrap(th2, lower[1])
     tol = LIMIT_TOL
-    c2, s2 = math.cos(th2), math.sin(th2)
+    if upper is not None and th2 > upper[1] + tol:
+        return None
+    c2, s2 = cg * cd - sig * sg * sd, sg * cd + sig * cg * sd
+    wz = w[2]
     # upper arm u = z2, elbow E = S + l_u u, forearm direction f = (w − E) / l_f
     ux, uy, uz = c1 * c2, s1 * c2, -s2
     fx, fy, fz = (vx - lu * ux) / lf, (vy - lu * uy) / lf, (wz - lu * uz) / lf
     x2x, x2y, x2z = s2 * c1, s2 * s1, c2
-    th3 = _wrap35(math.atan2(fx * x2x + fy * x2y + fz * x2z, -(fx * s1 - fy * c1)), lower[2])
+    y3, x3 = fx * x2x + fy * x2y + fz * x2z, -(fx * s1 - fy * c1)
+    th3 = _wrap35(math.atan2(y3, x3), lower[2])
     tol35 = tol + conditioned_tol(s4)
     if upper is not None and not lower[2] - tol35 <= th3 <= upper[2] + tol35:
         return None
-    rest = _wrist_angles(R, c1, s1, c2, s2, th3, c4, s4, lower, upper)
-    return None if rest is None else (th3, *rest)
+    r3 = math.sqrt(x3 * x3 + y3 * y3)
+    c3, s3 = (x3 / r3, y3 / r3) if r3 > 0.0 else (1.0, 0.0)
+    rest = _wrist_angles(R, c1, s1, c2, s2, c3, s3, c4, s4, lower, upper)
+    return None if rest is None else (th2, th3, *rest)
 
 
-def _wrist_angles(R, c1, s1, c2, s2, th3: float, c4: float, s4: float, lower, upper):
-    """Solve the wrist angles θ5, θ6, θ7 once θ1…θ4 are known.
+def _wrist_angles(R, c1, s1, c2, s2, c3: float, s3: float, c4: float, s4: float, lower, upper):
+    """Solve the wrist angles θ5, θ6, θ7 once θ1…θ4 are known (cos and sin of θ1…θ4 given).
 
     θ5, θ6, θ7 (eqs 15, 22–25 with the errata) once θ1…θ4 are known, from M = R04ᵀ R;
     θ5 wrapped into its range; None as soon as one exceeds its limits (``upper=None``: no test).
@@ -158,7 +185,6 @@ def _wrist_angles(R, c1, s1, c2, s2, th3: float, c4: float, s4: float, lower, up
     (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
     ux, uy, uz = c1 * c2, s1 * c2, -s2
     x2x, x2y, x2z = s2 * c1, s2 * s1, c2
-    c3, s3 = math.cos(th3), math.sin(th3)
     # frame 3 axes X3 = −s3 x2 + c3 y2, Y3 = z2, Z3 = c3 x2 + s3 y2 (y2 = (s1, −c1, 0))
     X3x, X3y, X3z = -s3 * x2x + c3 * s1, -s3 * x2y - c3 * c1, -s3 * x2z
     Z3x, Z3y, Z3z = c3 * x2x + s3 * s1, c3 * x2y - s3 * c1, c3 * x2z
@@ -173,9 +199,9 @@ def _wrist_angles(R, c1, s1, c2, s2, th3: float, c4: float, s4: float, lower, up
     oy = -(Z3x * r01 + Z3y * r11 + Z3z * r21)
     ay = -(Z3x * r02 + Z3y * r12 + Z3z * r22)
     oz = Z4x * r01 + Z4y * r11 + Z4z * r21
-    th5 = math.atan2(-oy, -ox)
-    c5, s5 = math.cos(th5), math.sin(th5)
-    th5 = _wrap35(th5, lower[4])
+    r5 = math.sqrt(ox * ox + oy * oy)
+    c5, s5 = (-ox / r5, -oy / r5) if r5 > 0.0 else (1.0, 0.0)
+    th5 = _wrap35(math.atan2(-oy, -ox), lower[4])
     tol35 = tol + conditioned_tol(s4)
     if upper is not None and not lower[4] - tol35 <= th5 <= upper[4] + tol35:
         return None
@@ -188,11 +214,13 @@ def _wrist_angles(R, c1, s1, c2, s2, th3: float, c4: float, s4: float, lower, up
     return th5, th6, th7
 
 
-def solve_scalar(lengths, lower, upper, w, R, th1: float) -> list[list[float]]:
+def solve_scalar(lengths, lower, upper, w, R, th1: float, *, q_ref=None, weights=None) -> list[list[float]]:
     """Solutions within the limits at θ1 for one pose: a list of 0–2 lists of 7 angles.
 
     ``lengths`` = (l_s, l_u, l_f); ``lower``/``upper`` sequences of 7 floats; ``w`` the
-    wrist (3 floats); ``R`` the hand rotation as nested 3×3 floats (rows).
+    wrist (3 floats); ``R`` the hand rotation as nested 3×3 floats (rows). At a fold of
+    the branches (:func:`is_fold`) each branch's row is :func:`fold_member`'s (``q_ref``,
+    ``weights`` passed on).
     """
     tol = LIMIT_TOL
     if th1 < lower[0] - tol or th1 > upper[0] + tol:
@@ -201,34 +229,99 @@ def solve_scalar(lengths, lower, upper, w, R, th1: float) -> list[list[float]]:
     elbow = _elbow(lengths, w, th1)
     if elbow is None or elbow[6] > upper[3] + tol:
         return []
-    th4, gamma, delta = elbow[6:]
+    th4 = elbow[6]
+    fold = is_fold(elbow)
     out = []
-    for th2 in (gamma + delta, gamma - delta):
-        th2 = _wrap(th2, lower[1])
-        if th2 > upper[1] + tol:
+    for s in (0, 1):
+        if fold:  # the branches meet: the member of the band within the limits
+            q, inside = fold_member(lengths, lower, upper, w, R, elbow, th1, s, q_ref=q_ref, weights=weights)
+            if inside:
+                out.append(clip_to_limits(q, lower, upper))
             continue
-        rest = _forearm_and_wrist(lengths, w, R, elbow, th2, lower, upper)
+        rest = _forearm_and_wrist(lengths, w, R, elbow, s, lower, upper)
         if rest is None:
             continue
-        th3, th5, th6, th7 = rest
+        th2, th3, th5, th6, th7 = rest
         out.append(clip_to_limits([th1, th2, th3, th4, th5, th6, th7], lower, upper))
     return out
 
 
-def branch_scalar(lengths, lower, w, R, th1: float, s: int) -> list[float] | None:
+def branch_scalar(
+    lengths, lower, w, R, th1: float, s: int, *, upper=None, q_ref=None, weights=None
+) -> list[float] | None:
     """Solve branch s at θ1 without the limits, continuous in θ1.
 
     Branch s (0: σ = +1, 1: σ = −1) at θ1, limits not applied: 7 angles, or None where
     the branch does not exist. θ2, θ3, θ5 are wrapped as in :func:`solve_scalar` (same
     arguments), so the values are continuous in θ1 wherever they are within the limits.
+    With ``upper`` (and optionally ``q_ref``, ``weights``), at a fold of the branches
+    (:func:`is_fold`) the member of :func:`fold_member` instead of the computed δ's.
     """
     elbow = _elbow(lengths, w, th1)
     if elbow is None:
         return None
-    th4, gamma, delta = elbow[6:]
-    th2 = _wrap(gamma + delta if s == 0 else gamma - delta, lower[1])
-    th3, th5, th6, th7 = _forearm_and_wrist(lengths, w, R, elbow, th2, lower, None)
-    return [th1, th2, th3, th4, th5, th6, th7]
+    if upper is not None and is_fold(elbow):
+        return fold_member(lengths, lower, upper, w, R, elbow, th1, s, q_ref=q_ref, weights=weights)[0]
+    th2, th3, th5, th6, th7 = _forearm_and_wrist(lengths, w, R, elbow, s, lower, None)
+    return [th1, th2, th3, elbow[6], th5, th6, th7]
+
+
+def is_fold(elbow) -> bool:
+    """Say whether the two branches meet at this elbow: k/r within 1e-14 of ±1 (δ's band reaches 0 or π).
+
+    There θ3 ∈ {0, π} (the forearm normal to the plane of θ1: the elbow circle touches the
+    wrist's sphere), θ1 is a reach event, and δ = acos(k/r) is known to √(2 · 1e-14) only.
+    """
+    lo, hi = elbow[9]
+    return lo == 0.0 or hi == math.pi
+
+
+def within_limits(q, lower, upper) -> bool:
+    """Say whether q (7 angles) is within the limits: LIMIT_TOL, widened for θ3, θ5 (conditioned_tol)."""
+    wide = LIMIT_TOL + conditioned_tol(math.sin(q[3]))
+    tols = (LIMIT_TOL, LIMIT_TOL, wide, LIMIT_TOL, wide, LIMIT_TOL, LIMIT_TOL)
+    return all(lo - tol <= x <= hi + tol for x, lo, hi, tol in zip(q, lower, upper, tols, strict=True))
+
+
+def fold_member(lengths, lower, upper, w, R, elbow, th1: float, s: int, *, q_ref=None, weights=None):
+    """Branch s at a fold (:func:`is_fold`): the member of δ's band within the limits, and whether it is.
+
+    Every δ' in the band [δ_min, δ_max] (|cos δ' − k/r| ≤ 1e-14, about 1.4e-7 rad wide at a
+    fold) closes the chain to r |cos δ' − k/r| ≤ 1e-14 r: θ2 = γ + σδ' and the angles that
+    follow from it reproduce the pose to rounding, while the computed δ is one arbitrary
+    point of the band (2e-8 … 1e-7 from the exact one). The candidates: the computed δ,
+    the δ' that put θ2 on either limit, the band's ends, and with ``q_ref`` the minimizer
+    of D = Σ_j w_j (q_j − q_ref,j)² (q is linear in δ' across the band), each clamped into
+    the band. Returns (q (7 floats), within): the first candidate within the limits (with
+    ``q_ref``, the one of least D), else the computed δ's.
+    """
+    th4, gamma, _, (d_lo, d_hi) = elbow[6:10]
+    sig = 1.0 if s == 0 else -1.0
+
+    def member(d: float | None) -> list[float]:
+        th2, th3, th5, th6, th7 = _forearm_and_wrist(lengths, w, R, elbow, s, lower, None, d)
+        return [th1, th2, th3, th4, th5, th6, th7]
+
+    ds: list[float | None] = [None]  # the computed δ (its cos and sin from k/r)
+    for lim in (lower[1], upper[1]):
+        ds.append(min(max(sig * ((lim - gamma + math.pi) % _TWO_PI - math.pi), d_lo), d_hi))
+    ds += [d_lo, d_hi]
+    qs = [member(d) for d in ds]
+    if q_ref is not None and d_hi > d_lo:
+        wts = [1.0] * 7 if weights is None else weights
+        a, b = qs[3], qs[4]
+        g = [((y - x + math.pi) % _TWO_PI - math.pi) / (d_hi - d_lo) for x, y in zip(a, b, strict=True)]
+        den = sum(c * gj * gj for c, gj in zip(wts, g, strict=True))
+        if den > 0.0:
+            num = sum(c * gj * (x - r) for c, gj, x, r in zip(wts, g, a, q_ref, strict=True))
+            qs.append(member(min(max(d_lo - num / den, d_lo), d_hi)))
+    inside = [within_limits(q, lower, upper) for q in qs]
+    dist = [0.0] * len(qs)  # without q_ref: the first candidate within the limits
+    if q_ref is not None:
+        wts = [1.0] * 7 if weights is None else weights
+        dist = [sum(c * (x - r) ** 2 for c, x, r in zip(wts, q, q_ref, strict=True)) for q in qs]
+    i = min(range(len(qs)), key=lambda j: (not inside[j], dist[j], j))
+    return qs[i], inside[i]
 
 
 def stretch_tol(lengths) -> float:
@@ -247,8 +340,9 @@ def stretch_gap(lengths, w) -> tuple[float, float]:
     the arm is stretched (θ4 = 0) at the single θ1 = ψ (see :func:`stretched_family`).
     """
     ls, lu, lf = lengths
-    rho = math.hypot(w[0], w[1])
-    return math.hypot(rho - ls, w[2]) - (lu + lf), math.atan2(w[1], w[0])
+    rho = math.sqrt(w[0] * w[0] + w[1] * w[1])
+    dr = rho - ls
+    return math.sqrt(dr * dr + w[2] * w[2]) - (lu + lf), math.atan2(w[1], w[0])
 
 
 @dataclass(frozen=True)
@@ -333,7 +427,7 @@ def stretched_family(lengths, lower, upper, w, R, th1: float) -> StretchedFamily
         return None
     th2 = min(max(th2, lower[1]), upper[1])
     c2, s2 = math.cos(th2), math.sin(th2)
-    total, th6, th7 = _wrist_angles(R, c1, s1, c2, s2, 0.0, 1.0, 0.0, lower, None)
+    total, th6, th7 = _wrist_angles(R, c1, s1, c2, s2, 1.0, 0.0, 1.0, 0.0, lower, None)
     if not (lower[5] - tol <= th6 <= upper[5] + tol and lower[6] - tol <= th7 <= upper[6] + tol):
         return None
     # θ5 = Σ_k − θ3 ∈ [l5, u5] and θ3 ∈ [l3, u3]: θ3 ∈ [max(l3, Σ_k − u5), min(u3, Σ_k − l5)]
@@ -418,7 +512,7 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     c4 = (d2 - lu * lu - lf * lf) / (2.0 * lu * lf)
     a_ = c1 * wx + s1 * wy - ls
     b_ = -wz
-    rr = np.hypot(a_, b_)
+    rr = np.sqrt(a_ * a_ + b_ * b_)
     k = (d2 + lu * lu - lf * lf) / (2.0 * lu)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = k / rr
@@ -444,9 +538,10 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     fx, fy, fz = (ex(vx) - lu * ux) / lf, (ex(vy) - lu * uy) / lf, (ex(wz) - lu * uz) / lf
     x2x, x2y, x2z = s2 * c1b, s2 * s1b, c2
     y3, x3 = fx * x2x + fy * x2y + fz * x2z, -(fx * s1b - fy * c1b)
-    th3_raw = np.arctan2(y3, x3)
-    th3 = _wrap_arr(th3_raw, lower[2], _WRAP_SLACK)
-    c3, s3 = np.cos(th3_raw), np.sin(th3_raw)
+    th3 = _wrap_arr(np.arctan2(y3, x3), lower[2], _WRAP_SLACK)
+    r3 = np.sqrt(x3 * x3 + y3 * y3)
+    with np.errstate(divide="ignore", invalid="ignore"):  # from atan2's arguments, as _forearm_and_wrist
+        c3, s3 = np.where(r3 > 0.0, x3 / r3, 1.0), np.where(r3 > 0.0, y3 / r3, 0.0)
     X3x, X3y, X3z = -s3 * x2x + c3 * s1b, -s3 * x2y - c3 * c1b, -s3 * x2z
     Z3x, Z3y, Z3z = c3 * x2x + s3 * s1b, c3 * x2y - s3 * c1b, c3 * x2z
     X4x, X4y, X4z = c4b * X3x + s4b * ux, c4b * X3y + s4b * uy, c4b * X3z + s4b * uz
@@ -463,9 +558,10 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     oy = -(Z3x * r[0][1] + Z3y * r[1][1] + Z3z * r[2][1])
     ay = -(Z3x * r[0][2] + Z3y * r[1][2] + Z3z * r[2][2])
     oz = Z4x * r[0][1] + Z4y * r[1][1] + Z4z * r[2][1]
-    th5_raw = np.arctan2(-oy, -ox)
-    th5 = _wrap_arr(th5_raw, lower[4], _WRAP_SLACK)
-    c5, s5 = np.cos(th5_raw), np.sin(th5_raw)
+    th5 = _wrap_arr(np.arctan2(-oy, -ox), lower[4], _WRAP_SLACK)
+    r5 = np.sqrt(ox * ox + oy * oy)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c5, s5 = np.where(r5 > 0.0, -ox / r5, 1.0), np.where(r5 > 0.0, -oy / r5, 0.0)
     th6 = np.arctan2(-oz, -c5 * ox - s5 * oy)
     th7 = np.arctan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay)
     q = np.empty(shape + (2, 7))
@@ -489,6 +585,10 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     if margins:
         margin = _circular_margin(q[..., _SCANNED], lower[_SCANNED], upper[_SCANNED])
         margin[..., :2] += extra[..., None, None]
+    with np.errstate(invalid="ignore"):
+        fold = exists1 & ((ratio + _EPS >= 1.0) | (ratio - _EPS <= -1.0))
+    if np.any(fold):  # the branches meet (is_fold): the scalar fold_member there (few points)
+        _fold_rows(lengths, lower, upper, w, R, np.broadcast_to(th1, shape), fold, q, inlim, margin)
     if clip:
         _clip_arrays(q, lower, upper)
     np.copyto(q, np.nan, where=~exists[..., None])
@@ -498,6 +598,32 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
 
 
 _SCANNED = [2, 4, 5, 6]  # θ3, θ5, θ6, θ7: the limits without a closed form in θ1
+
+
+def _fold_rows(lengths, lower, upper, w, R, th1, fold, q, inlim, margin) -> None:
+    """Replace, in place, the rows of :func:`solve_arrays` at folds by :func:`fold_member`'s.
+
+    ``fold`` (shape of θ1) marks them; q (..., 2, 7) unclipped, inlim (..., 2, 7) and margin
+    (..., 2, 4) (or None) are rewritten there for both branches.
+    """
+    lo_l, hi_l = lower.tolist(), upper.tolist()
+    ws = np.broadcast_to(np.asarray(w, dtype=float), fold.shape + (3,))
+    Rs = np.broadcast_to(np.asarray(R, dtype=float), fold.shape + (3, 3))
+    for idx in zip(*np.nonzero(fold), strict=True):
+        wl, Rl, t = ws[idx].tolist(), Rs[idx].tolist(), float(th1[idx])
+        elbow = _elbow(lengths, wl, t)
+        if elbow is None or not is_fold(elbow):
+            continue
+        for s in (0, 1):
+            x = np.array(fold_member(lengths, lo_l, hi_l, wl, Rl, elbow, t, s)[0])
+            q[idx + (s,)] = x
+            widen = np.zeros(7)
+            widen[[2, 4]] = conditioned_tol(math.sin(x[3]))
+            inlim[idx + (s,)] = (x >= lower - LIMIT_TOL - widen) & (x <= upper + LIMIT_TOL + widen)
+            if margin is not None:
+                m = _circular_margin(x[_SCANNED], lower[_SCANNED], upper[_SCANNED])
+                m[:2] += widen[2]
+                margin[idx + (s,)] = m
 
 
 def _circular_margin(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -518,12 +644,13 @@ def _wrap_arr(x: np.ndarray, lo: float, slack: float = LIMIT_TOL) -> np.ndarray:
 
 def _clip_arrays(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
     """:func:`clip_to_limits` in place on q (..., 7) (NaN rows stay NaN)."""
-    raw = q.copy()
+    raw3, raw5, bent = q[..., 2].copy(), q[..., 4].copy(), q[..., 3] < math.pi / 3
     np.clip(q, lower, upper, out=q)
-    bent = raw[..., 3] < math.pi / 3
-    for j, k in ((2, 4), (4, 2)):
-        d = q[..., j] - raw[..., j]
-        moved = np.clip(raw[..., k] - d, lower[k], upper[k])
-        with np.errstate(invalid="ignore"):
-            keep = bent & (d != 0.0) & (q[..., k] == raw[..., k])
-        q[..., k] = np.where(keep, moved, q[..., k])
+    total = raw3 + raw5
+    a = np.maximum(lower[2], total - upper[4])
+    b = np.minimum(upper[2], total - lower[4])
+    with np.errstate(invalid="ignore"):
+        move = bent & ((q[..., 2] != raw3) | (q[..., 4] != raw5)) & (a <= b)
+    th3 = np.minimum(np.maximum(raw3, a), b)
+    q[..., 2] = np.where(move, th3, q[..., 2])
+    q[..., 4] = np.where(move, np.clip(total - th3, lower[4], upper[4]), q[..., 4])

@@ -120,7 +120,7 @@ def closed_form_breakpoints(lengths, lower, upper, w) -> np.ndarray:
     """
     ls, lu, lf = lengths
     wx, wy, wz = (float(v) for v in w)
-    rho = math.hypot(wx, wy)
+    rho = math.sqrt(wx * wx + wy * wy)
     lo1, hi1 = float(lower[0]), float(upper[0])
     cs = []
     if rho > 1e-12:
@@ -158,7 +158,7 @@ def _closed_form_ok(lengths, lower, upper, w, th1: float) -> bool:
     d2 = vx * vx + vy * vy + wz * wz
     c4 = (d2 - lu * lu - lf * lf) / (2.0 * lu * lf)
     a_, b_ = c1 * wx + s1 * wy - ls, -wz
-    rr = math.hypot(a_, b_)
+    rr = math.sqrt(a_ * a_ + b_ * b_)
     k = (d2 + lu * lu - lf * lf) / (2.0 * lu)
     if rr == 0.0 or abs(k) > rr or c4 > 1.0 or math.acos(max(c4, -1.0)) > upper[3] + LIMIT_TOL:
         return False
@@ -404,7 +404,7 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
 
     def evaluate(th):
         """(exists, closed, f) at θ1: the branch exists, θ1, θ2, θ4 within LIMIT_TOL; f as above."""
-        q = branch_scalar(lengths, lo_l, wl, Rl, th, s)
+        q = branch_scalar(lengths, lo_l, wl, Rl, th, s, upper=hi_l)
         if q is None:
             return False, False, -1.0
         closed = lo_l[0] - tol <= th <= hi_l[0] + tol and q[1] <= hi_l[1] + tol and q[3] <= hi_l[3] + tol
@@ -412,7 +412,7 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
 
     def past(th):
         """(ok, f) past a θ2 or θ4 event: f with θ2's and θ4's margins (−inf: no branch), ok: f ≥ 0."""
-        q = branch_scalar(lengths, lo_l, wl, Rl, th, s)
+        q = branch_scalar(lengths, lo_l, wl, Rl, th, s, upper=hi_l)
         if q is None or not lo_l[0] - tol <= th <= hi_l[0] + tol:
             return False, -math.inf
         m = min(scanned_margin(q, lo_l, hi_l), _arc_margin(q[1], lo_l[1], hi_l[1]), hi_l[3] - q[3])
@@ -475,7 +475,7 @@ def _event_error(lengths, w, th: float) -> float:
     """
     ls, lu, lf = lengths
     wx, wy, wz = w
-    rho = math.hypot(wx, wy)
+    rho = math.sqrt(wx * wx + wy * wy)
     sin = abs(math.sin(th - math.atan2(wy, wx)))
     if rho <= 1e-12 or sin * sin <= 2.0 * _DOUBLE_ROOT:
         return 0.0

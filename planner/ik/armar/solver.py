@@ -35,12 +35,12 @@ from planner.ik.armar.closed_form import (
     StretchedFamily,
     branch_scalar,
     clip_to_limits,
-    conditioned_tol,
     solve_arrays,
     solve_scalar,
     stretch_gap,
     stretch_tol,
     stretched_family,
+    within_limits,
     wrist_center,
 )
 from planner.ik.armar.elbow_height import elbow_height_intervals, solve_elbow_height
@@ -56,6 +56,8 @@ __all__ = ["ArmarIK"]
 
 _FD_STEP = 1e-7  # rad, finite-difference step of the 1-D Newton refinement in nearest()
 _NEWTON_ITERS = 30
+_REACH_PROBE = 1e-10  # rad beyond an interval end: no branch there makes it a reach end (_edge_cells)
+_EDGE_GAP = 1e-9  # rad: an interval's edge cell reaches the first grid point farther than this from its end
 _SAME_TOL = 1e-9  # rad: q_ref closer than this to the solution at θ1 = q_ref[0] is that solution
 _ORTHO_TOL = 1e-6  # as planner._checks.as_pose
 _PROBE_LEVELS = 7  # θ1 ± 0.03·2^i, i < 7, probed for a first distance bound when θ1 = q_ref[0] has none
@@ -250,7 +252,8 @@ class ArmarIK:
             qc, exists, inlim = solve_arrays(self.lengths, self.lower, self.upper, w, Tc[:, :3, :3], th[sl])
             okc = exists & inlim.all(axis=-1)
             okc &= self._passes(Tc, np.where(okc[..., None], qc, np.nan))  # FK of every answer
-            gap = np.hypot(np.hypot(w[:, 0], w[:, 1]) - self.l_s, w[:, 2]) - (self.l_u + self.l_f)
+            dr = np.sqrt(w[:, 0] * w[:, 0] + w[:, 1] * w[:, 1]) - self.l_s
+            gap = np.sqrt(dr * dr + w[:, 2] * w[:, 2]) - (self.l_u + self.l_f)
             ok[sl] = np.where(np.abs(gap[:, None]) <= self._stretch_tol, 2, okc)
             q[sl] = np.where(okc[..., None], qc, np.nan)
         if bad.any():
@@ -425,11 +428,18 @@ class ArmarIK:
             if found is None:
                 raise Unreachable(self.why_unreachable(T))
             return found[0]
-        # q_ref itself solves T within the limits: it is the nearest (distance 0)
-        at_ref = self.solve(T, q_ref[0])
-        for sol in at_ref:
-            if np.max(np.abs(sol - q_ref)) <= _SAME_TOL:
-                return sol
+        # q_ref itself solves T within the limits: it is the nearest (distance 0); at a fold of the
+        # branches the solutions at θ1 = q_ref[0] are the members nearest to q_ref
+        rows = T[:3].tolist()
+        w_l = [rows[i][3] - self.l_h * rows[i][0] for i in range(3)]
+        sols = solve_scalar(
+            self.lengths, self._lower_list, self._upper_list, w_l, [r[:3] for r in rows], float(q_ref[0]),
+            q_ref=q_ref.tolist(), weights=wts.tolist(),
+        )  # fmt: skip
+        at_ref = self._verified(T, np.array(sols, dtype=float).reshape(len(sols), 7), "nearest")
+        dev = np.abs(at_ref - q_ref).max(axis=1, initial=0.0) if len(at_ref) else np.empty(0)
+        if len(at_ref) and dev.min() <= _SAME_TOL:
+            return at_ref[int(np.argmin(dev))]
         # the solutions at θ1 = q_ref[0] bound the minimum, D* ≤ U; and D ≥ w_1 (θ1 − q_ref,1)²
         # keeps the minimizer within |θ1 − q_ref,1| ≤ √(U / w_1): only that window is scanned
         window = None
@@ -499,7 +509,7 @@ class ArmarIK:
         dist = self._distance(T, q_ref, wts)
         d_grid = np.where(sc.ok, (((sc.q - q_ref) ** 2) * wts).sum(axis=-1), np.inf)
         results: list[tuple[float, float, int, np.ndarray]] = []  # (D, θ1, s, q)
-        interior = []  # (D_grid, excursion bound, s, t0, a, b, lo, hi)
+        interior = []  # (D_grid, excursion bound, s, t0, a, b, lo, hi, reach end or nan)
         upper_bound = math.inf
         for s, ivs in enumerate(sc.branch_intervals):
             if restrict is not None:
@@ -523,11 +533,11 @@ class ArmarIK:
         or (nan, None) where branch s has no solution there.
         """
         w, R = self._wrist(T), T[:3, :3]
-        wl, Rl, lo_l = w.tolist(), R.tolist(), self._lower_list
+        wl, Rl, lo_l, hi_l = w.tolist(), R.tolist(), self._lower_list, self._upper_list
         qr, wt = q_ref.tolist(), wts.tolist()
 
         def dist(th, s):
-            q = branch_scalar(self.lengths, lo_l, wl, Rl, th, s)
+            q = branch_scalar(self.lengths, lo_l, wl, Rl, th, s, upper=hi_l, q_ref=qr, weights=wt)
             if q is None:
                 return math.nan, None
             return sum(c * (x - r) ** 2 for c, x, r in zip(wt, q, qr, strict=True)), q
@@ -541,7 +551,7 @@ class ArmarIK:
         SolverError when there is none.
         """
         lo_l, hi_l = self._lower_list, self._upper_list
-        feasible = [r for r in results if _within_limits(r[3], lo_l, hi_l)]
+        feasible = [r for r in results if within_limits(r[3], lo_l, hi_l)]
         if not feasible:
             raise SolverError(
                 "nearest: no candidate on the feasible θ1 intervals "
@@ -752,13 +762,6 @@ def _not_rigid(Ts: np.ndarray) -> np.ndarray:
     return bad
 
 
-def _within_limits(q, lower, upper) -> bool:
-    """Say whether q (7 angles) is within the limits: LIMIT_TOL, widened for θ3, θ5 (conditioned_tol)."""
-    wide = LIMIT_TOL + conditioned_tol(math.sin(q[3]))
-    tols = (LIMIT_TOL, LIMIT_TOL, wide, LIMIT_TOL, wide, LIMIT_TOL, LIMIT_TOL)
-    return all(lo - tol <= x <= hi + tol for x, lo, hi, tol in zip(q, lower, upper, tols, strict=True))
-
-
 def _dot(a, b) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
@@ -793,26 +796,36 @@ def _interval_ends(ivs, s: int, dist, results: list) -> dict:
 def _edge_cells(theta: np.ndarray, ivs, s: int, dist, end_vals: dict) -> list:
     """Return the first and last grid cell of every interval as cells to search.
 
-    The whole interval when no grid point lies inside; (D, bound, s, t0, a, b, lo, hi) with bound =
-    min D − 2 |ΔD| over the cell's two ends: next to a reach boundary D is √-steep and its
-    minimum can sit inside that cell, closer to the end than the grid.
+    A cell runs from the end to the first grid point more than ``_EDGE_GAP`` inside; the
+    whole interval when no grid point lies inside; (D, bound, s, t0, a, b, lo, hi, e) with
+    bound = min D − 2 |ΔD| over the cell's two ends: next to a reach boundary D is √-steep and its
+    minimum can sit inside that cell, closer to the end than the grid. e is the cell's end
+    where the branch stops ``_REACH_PROBE`` rad beyond it (a reach event, searched in
+    u = √|θ1 − e| by :func:`_search_cells`), else nan.
     """
     cells = []
     for lo, hi in ivs:
         inner = theta[(theta > lo) & (theta < hi)]
         if lo not in end_vals or hi not in end_vals or hi <= lo:
             continue
+        reach = [e for e, out in ((lo, -1.0), (hi, 1.0)) if math.isnan(dist(e + out * _REACH_PROBE, s)[0])]
         if not inner.size:  # an interval within one grid cell: search all of it
             d_lo, d_hi = end_vals[lo], end_vals[hi]
             bound = min(d_lo, d_hi) - 2.0 * abs(d_hi - d_lo)
-            cells.append((min(d_lo, d_hi), bound, s, 0.5 * (lo + hi), lo, hi, lo, hi))
+            e = reach[0] if reach else math.nan
+            cells.append((min(d_lo, d_hi), bound, s, 0.5 * (lo + hi), lo, hi, lo, hi, e))
             continue
-        for end, nxt in ((lo, inner[0]), (hi, inner[-1])):
+        # the first (last) grid point beyond _EDGE_GAP of the end: the breakpoints of events that
+        # meet at a reach end (θ2 on its limit there) crowd within rounding of it
+        far_lo, far_hi = inner[inner > lo + _EDGE_GAP], inner[inner < hi - _EDGE_GAP]
+        nxt_lo, nxt_hi = (far_lo[0] if far_lo.size else hi), (far_hi[-1] if far_hi.size else lo)
+        for end, nxt in ((lo, nxt_lo), (hi, nxt_hi)):
             d_end, d_nxt = end_vals[end], dist(float(nxt), s)[0]
             if math.isfinite(d_nxt):
                 a_, b_ = min(end, nxt), max(end, nxt)
                 bound = min(d_end, d_nxt) - 2.0 * abs(d_nxt - d_end)
-                cells.append((min(d_end, d_nxt), bound, s, 0.5 * (a_ + b_), a_, b_, lo, hi))
+                e = end if end in reach else math.nan
+                cells.append((min(d_end, d_nxt), bound, s, 0.5 * (a_ + b_), a_, b_, lo, hi, e))
     return cells
 
 
@@ -845,21 +858,29 @@ def _grid_minima(theta: np.ndarray, d: np.ndarray, ivs, s: int) -> tuple[float, 
             if den != 0.0:
                 num = (t_m - t_l) ** 2 * (d_m - d_r) - (t_m - t_r) ** 2 * (d_m - d_l)
                 t0 = min(max(t_m - 0.5 * num / den, t_l), t_r)
-        cells.append((float(d_m), float(d_m - 2.0 * rise), s, t0, max(lo, t_l), min(hi, t_r), lo, hi))
+        cell = (float(d_m), float(d_m - 2.0 * rise), s, t0, max(lo, t_l), min(hi, t_r), lo, hi, math.nan)
+        cells.append(cell)
     return best, cells
 
 
 def _search_cells(cells: list, results: list, upper_bound: float, dist) -> None:
-    """Search the cells (D, bound, s, t0, a, b, lo, hi) in order of D.
+    """Search the cells (D, bound, s, t0, a, b, lo, hi, e) in order of D.
 
-    Each cell by :func:`_newton_min`, skipping a cell whose bound exceeds the best D found so far (the
+    Each cell by :func:`_newton_min` (in u = √|θ1 − e| next to a reach end e, see
+    :func:`_edge_cells`), skipping a cell whose bound exceeds the best D found so far (the
     grid's, the candidates' in ``results``); appends each minimum found to ``results``.
     """
     upper_bound = min([upper_bound] + [r[0] for r in results])
-    for _, bound, s, t0, a, b, lo, hi in sorted(cells):
+    for _, bound, s, t0, a, b, lo, hi, e in sorted(cells, key=lambda c: c[:8]):
         if bound > upper_bound:
             continue
-        t = _newton_min(lambda th, s=s: dist(th, s)[0], t0, a, b, lo, hi)
+        if math.isnan(e):
+            t = _newton_min(lambda th, s=s: dist(th, s)[0], t0, a, b, lo, hi)
+        else:  # next to a reach event q is √-singular in θ1 and smooth in u = √|θ1 − e|
+            sgn, top = (1.0 if e == a else -1.0), math.sqrt(b - a)
+            u = _newton_min(lambda x, s=s, e=e, g=sgn: dist(e + g * x * x, s)[0], math.sqrt(abs(t0 - e)),
+                            0.0, top, 0.0, top)  # fmt: skip
+            t = min(max(e + sgn * u * u, a), b)
         val, q = dist(t, s)
         if q is not None:
             results.append((val, t, s, q))

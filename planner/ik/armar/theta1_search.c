@@ -32,6 +32,8 @@
 #define FD_STEP 1e-7
 #define NEWTON_ITERS 30
 #define SAME_TOL 1e-9
+#define REACH_PROBE 1e-10 /* solver._REACH_PROBE */
+#define EDGE_GAP 1e-9 /* solver._EDGE_GAP */
 #define PROBE_LEVELS 7
 #define SMOOTH 0.05 /* rad: a cell over which a limit margin changes more is subdivided */
 #define SUBDIV_MAX 32
@@ -51,7 +53,11 @@ typedef struct {
 typedef struct {
     double c1, s1, vx, vy, c4, s4, th4, gamma, delta;
     double cg, sg, cd, sd; /* cos and sin of γ and δ (θ2 = γ ± δ) */
+    double dlo, dhi;       /* δ's band: |cos δ' − k/r| ≤ EPS (closed_form._elbow) */
+    int fold;              /* the band reaches 0 or π: the branches meet (closed_form.is_fold) */
 } Elbow;
+
+static int fold_pick(const Pose *P, const Elbow *e, double th1, int s, const double *qr, const double *wt, double *q);
 
 /* Python's float x % m (result with the sign of m) */
 static double pymod(double x, double m) {
@@ -118,8 +124,12 @@ static int elbow(const Pose *P, double th1, Elbow *e) {
     e->s4 = sqrt(dmax(0.0, 1.0 - c4 * c4));
     e->th4 = acos(c4);
     e->gamma = atan2(b, a);
-    e->cd = clamp(k / rr, -1.0, 1.0);
+    double ratio = k / rr;
+    e->cd = clamp(ratio, -1.0, 1.0);
     e->delta = acos(e->cd);
+    e->dlo = acos(dmin(1.0, ratio + EPS));
+    e->dhi = acos(dmax(-1.0, ratio - EPS));
+    e->fold = e->dlo == 0.0 || ratio - EPS <= -1.0;
     e->cg = a / rr;
     e->sg = b / rr;
     e->sd = sqrt(dmax(0.0, 1.0 - e->cd * e->cd));
@@ -172,27 +182,32 @@ static int forearm_and_wrist(const Pose *P, const Elbow *e, int s, int check, do
 }
 
 /* closed_form.clip_to_limits: q (7) clipped into the limits in place, θ3 + θ5 kept where
- * θ4 < 60° (the joint not clipped moves by the opposite of the other's change, within range) */
+ * θ4 < 60° ((θ3, θ5) moved along θ3 − θ5 to the nearest point within both ranges, if any) */
 static void clip_q(const Pose *P, double *q) {
-    double raw[7];
-    memcpy(raw, q, sizeof(raw));
+    double raw3 = q[2], raw5 = q[4];
+    int bent = q[3] < PI / 3;
     for (int j = 0; j < 7; j++) q[j] = clamp(q[j], P->lo[j], P->hi[j]);
-    if (!(raw[3] < PI / 3)) return;
-    for (int j = 2; j <= 4; j += 2) {
-        int k = 6 - j;
-        double d = q[j] - raw[j];
-        if (d != 0.0 && q[k] == raw[k]) q[k] = clamp(raw[k] - d, P->lo[k], P->hi[k]);
-    }
+    if (!bent || (q[2] == raw3 && q[4] == raw5)) return;
+    double total = raw3 + raw5;
+    double a = dmax(P->lo[2], total - P->hi[4]), b = dmin(P->hi[2], total - P->lo[4]);
+    if (!(a <= b)) return;
+    q[2] = clamp(raw3, a, b);
+    q[4] = clamp(total - q[2], P->lo[4], P->hi[4]);
 }
 
-/* closed_form.solve_scalar: the (0–2) solutions within the limits at θ1, clipped; count */
-static int solve_at(const Pose *P, double th1, double (*sols)[7]) {
+/* closed_form.solve_scalar: the (0–2) solutions within the limits at θ1, clipped; count (qr, wt:
+ * q_ref and weights of fold_pick, or NULL) */
+static int solve_at(const Pose *P, double th1, double (*sols)[7], const double *qr, const double *wt) {
     if (th1 < P->lo[0] - LIMIT_TOL || th1 > P->hi[0] + LIMIT_TOL) return 0;
     th1 = clamp(th1, P->lo[0], P->hi[0]);
     Elbow e;
     if (!elbow(P, th1, &e) || e.th4 > P->hi[3] + LIMIT_TOL) return 0;
     int n = 0;
     for (int s = 0; s < 2; s++) {
+        if (e.fold) { /* the branches meet: the member of δ's band within the limits */
+            if (fold_pick(P, &e, th1, s, qr, wt, sols[n])) clip_q(P, sols[n++]);
+            continue;
+        }
         double th2 = wrap(s == 0 ? e.gamma + e.delta : e.gamma - e.delta, P->lo[1]);
         if (th2 > P->hi[1] + LIMIT_TOL) continue;
         double *q = sols[n];
@@ -206,10 +221,15 @@ static int solve_at(const Pose *P, double th1, double (*sols)[7]) {
     return n;
 }
 
-/* closed_form.branch_scalar: branch s at θ1, limits not applied; 0 where it does not exist */
-static int branch(const Pose *P, double th1, int s, double *q) {
+/* closed_form.branch_scalar: branch s at θ1, limits not applied (at a fold, fold_pick's member
+ * with q_ref qr and weights wt, or NULL); 0 where it does not exist */
+static int branch_near(const Pose *P, double th1, int s, const double *qr, const double *wt, double *q) {
     Elbow e;
     if (!elbow(P, th1, &e)) return 0;
+    if (e.fold) {
+        fold_pick(P, &e, th1, s, qr, wt, q);
+        return 1;
+    }
     double th2 = wrap(s == 0 ? e.gamma + e.delta : e.gamma - e.delta, P->lo[1]);
     forearm_and_wrist(P, &e, s, 0, q);
     q[0] = th1;
@@ -217,6 +237,8 @@ static int branch(const Pose *P, double th1, int s, double *q) {
     q[3] = e.th4;
     return 1;
 }
+
+static int branch(const Pose *P, double th1, int s, double *q) { return branch_near(P, th1, s, NULL, NULL, q); }
 
 /* signed circular distance of joint j's angle x to its range: > 0 inside, < 0 outside */
 static double joint_margin(const Pose *P, int j, double x) {
@@ -246,6 +268,60 @@ static int within(const Pose *P, const double *q, const int *joints, int n, doub
 static const int ALL[7] = {0, 1, 2, 3, 4, 5, 6};
 static const int CLOSED[3] = {0, 1, 3};
 
+/* branch s at θ1 with δ replaced by d ∈ δ's band (θ2 = γ + σd), limits not applied */
+static void fold_at(const Pose *P, const Elbow *e, double th1, int s, double d, double *q) {
+    Elbow f = *e;
+    f.delta = d;
+    f.cd = cos(d);
+    f.sd = sin(d);
+    q[0] = th1;
+    q[1] = wrap(s == 0 ? e->gamma + d : e->gamma - d, P->lo[1]);
+    q[3] = e->th4;
+    forearm_and_wrist(P, &f, s, 0, q);
+}
+
+/* closed_form.fold_member: branch s at a fold (e->fold), the member of δ's band within the
+ * limits (with qr, wt: the one of least D = Σ w (q − qr)²) into q; 1 when it is within */
+static int fold_pick(const Pose *P, const Elbow *e, double th1, int s, const double *qr, const double *wt, double *q) {
+    double sig = s == 0 ? 1.0 : -1.0, qs[6][7];
+    double ds[5] = {e->delta, 0.0, 0.0, e->dlo, e->dhi};
+    for (int k = 0; k < 2; k++) {
+        double lim = k == 0 ? P->lo[1] : P->hi[1];
+        ds[1 + k] = clamp(sig * (pymod(lim - e->gamma + PI, TWO_PI) - PI), e->dlo, e->dhi);
+    }
+    int n = 5;
+    for (int k = 0; k < 5; k++) fold_at(P, e, th1, s, ds[k], qs[k]);
+    /* the computed δ as on the regular path (its cos and sin from k/r, not from acos) */
+    qs[0][0] = th1;
+    qs[0][1] = wrap(s == 0 ? e->gamma + e->delta : e->gamma - e->delta, P->lo[1]);
+    qs[0][3] = e->th4;
+    forearm_and_wrist(P, e, s, 0, qs[0]);
+    if (qr && e->dhi > e->dlo) {
+        double num = 0.0, den = 0.0, h = e->dhi - e->dlo;
+        for (int j = 0; j < 7; j++) {
+            double g = (pymod(qs[4][j] - qs[3][j] + PI, TWO_PI) - PI) / h;
+            den += wt[j] * g * g;
+            num += wt[j] * g * (qs[3][j] - qr[j]);
+        }
+        if (den > 0.0) fold_at(P, e, th1, s, clamp(e->dlo - num / den, e->dlo, e->dhi), qs[n++]);
+    }
+    int best = -1, best_in = 0;
+    double best_d = INFINITY;
+    for (int k = 0; k < n; k++) {
+        int in = within(P, qs[k], ALL, 7, sin(qs[k][3]));
+        double d = 0.0;
+        if (qr)
+            for (int j = 0; j < 7; j++) d += wt[j] * (qs[k][j] - qr[j]) * (qs[k][j] - qr[j]);
+        if (best < 0 || (in && !best_in) || (in == best_in && qr && d < best_d)) {
+            best = k;
+            best_in = in;
+            best_d = d;
+        }
+    }
+    memcpy(q, qs[best], sizeof(qs[best]));
+    return best_in;
+}
+
 /* one branch at one θ1: exists, θ1/θ2/θ4 within limits (base), all within (ok), margins of
  * θ3, θ5, θ6, θ7 (each its own signed distance), q unclipped */
 typedef struct {
@@ -256,6 +332,14 @@ typedef struct {
 
 static void evaluate_branch(const Pose *P, const Elbow *e, double th1, int s, Point *pt) {
     double *q = pt->q;
+    if (e->fold) { /* the branches meet: the member of δ's band within the limits */
+        pt->exists = 1;
+        pt->ok = fold_pick(P, e, th1, s, NULL, NULL, q);
+        pt->base = within(P, q, CLOSED, 3, e->s4);
+        double extra = conditioned_tol(e->s4);
+        for (int k = 0; k < 4; k++) pt->mg[k] = joint_margin(P, SCANNED[k], q[SCANNED[k]]) + (k < 2 ? extra : 0.0);
+        return;
+    }
     q[0] = th1;
     q[1] = wrap(s == 0 ? e->gamma + e->delta : e->gamma - e->delta, P->lo[1]);
     q[3] = e->th4;
@@ -315,7 +399,7 @@ static int cmp_double(const void *a, const void *b) {
 static int breakpoints(const Pose *P, double *pts) {
     double ls = P->ls, lu = P->lu, lf = P->lf;
     double wx = P->w[0], wy = P->w[1], wz = P->w[2];
-    double rho = hypot(wx, wy);
+    double rho = sqrt(wx * wx + wy * wy);
     double lo1 = P->lo[0], hi1 = P->hi[0];
     double cs[5];
     int nc = 0;
@@ -365,7 +449,7 @@ static int closed_form_ok(const Pose *P, double th1) {
     double d2 = vx * vx + vy * vy + wz * wz;
     double c4 = (d2 - lu * lu - lf * lf) / (2.0 * lu * lf);
     double a = c1 * wx + s1 * wy - ls, b = -wz;
-    double rr = hypot(a, b);
+    double rr = sqrt(a * a + b * b);
     double k = (d2 + lu * lu - lf * lf) / (2.0 * lu);
     if (rr == 0.0 || fabs(k) > rr || c4 > 1.0 || acos(fmax(c4, -1.0)) > P->hi[3] + LIMIT_TOL) return 0;
     double gamma = atan2(b, a), delta = acos(k / rr);
@@ -646,7 +730,7 @@ static int past(const Pose *P, double th, int s, double *f) {
 /* intervals._event_error: the rounding bound of a θ2 / θ4 event's θ1; 0 at a double root */
 static double event_error(const Pose *P, double th) {
     double wx = P->w[0], wy = P->w[1], wz = P->w[2];
-    double rho = hypot(wx, wy), sn = fabs(sin(th - atan2(wy, wx)));
+    double rho = sqrt(wx * wx + wy * wy), sn = fabs(sin(th - atan2(wy, wx)));
     if (rho <= 1e-12 || sn * sn <= 2.0 * DOUBLE_ROOT) return 0.0;
     double terms = rho * rho + P->ls * P->ls + wz * wz + P->lu * P->lu + P->lf * P->lf + 2.0 * P->lu * fabs(wz);
     return EVENT_ULPS * ULP * terms / (2.0 * P->ls * rho) / sn;
@@ -823,12 +907,15 @@ typedef struct {
     const Pose *P;
     const double *qr, *wt;
     int s;
+    int in_u;        /* the argument is u = √|θ1 − end|: θ1 = end + sgn u² (a reach end) */
+    double end, sgn;
 } Dist;
 
 static double dist(const Dist *D, double th, double *q) {
     double buf[7];
     double *x = q ? q : buf;
-    if (!branch(D->P, th, D->s, x)) return NAN;
+    if (D->in_u) th = D->end + D->sgn * th * th;
+    if (!branch_near(D->P, th, D->s, D->qr, D->wt, x)) return NAN;
     double v = 0.0;
     for (int j = 0; j < 7; j++) v += D->wt[j] * (x[j] - D->qr[j]) * (x[j] - D->qr[j]);
     return v;
@@ -874,6 +961,7 @@ typedef struct {
     double dgrid, bound;
     int s;
     double t0, a, b, lo, hi;
+    double end; /* the cell's reach end (solver._edge_cells), or NAN */
 } Candidate;
 
 static int cmp_candidate(const void *x, const void *y) {
@@ -917,7 +1005,7 @@ static int nearest_in(const Pose *P, const Scan *sc, const double *qr, const dou
         int niv = sc->niv[s];
         const double *iv = sc->iv[s];
         if (!niv) continue;
-        Dist D = {P, qr, wt, s};
+        Dist D = {P, qr, wt, s, 0, 0.0, 0.0};
         /* distances on the grid, from the clipped feasible configurations */
         for (int i = 0; i < M; i++) {
             const Point *pt = &g->pt[2 * i + s];
@@ -963,6 +1051,9 @@ static int nearest_in(const Pose *P, const Scan *sc, const double *qr, const dou
                     last = i;
                 }
             if (!have[0] || !have[1] || status || hi <= lo) continue;
+            /* reach ends: the branch stops REACH_PROBE beyond them (searched in u = √|θ1 − end|) */
+            int reach[2];
+            for (int e = 0; e < 2; e++) reach[e] = isnan(dist(&D, ends[e] + (e == 0 ? -REACH_PROBE : REACH_PROBE), NULL));
             if (first < 0) { /* an interval within one grid cell: search all of it */
                 Candidate *c = list_push(&cands);
                 if (!c) {
@@ -975,10 +1066,24 @@ static int nearest_in(const Pose *P, const Scan *sc, const double *qr, const dou
                 c->t0 = 0.5 * (lo + hi);
                 c->a = c->lo = lo;
                 c->b = c->hi = hi;
+                c->end = reach[0] ? lo : reach[1] ? hi : NAN;
                 continue;
             }
+            /* the first (last) grid point beyond EDGE_GAP of the end (solver._edge_cells) */
+            int far_first = -1, far_last = -1;
+            for (int i = first; i <= last; i++)
+                if (g->th[i] > lo + EDGE_GAP && g->th[i] < hi) {
+                    far_first = i;
+                    break;
+                }
+            for (int i = last; i >= first; i--)
+                if (g->th[i] < hi - EDGE_GAP && g->th[i] > lo) {
+                    far_last = i;
+                    break;
+                }
             for (int e = 0; e < 2; e++) {
-                double end = ends[e], nxt = g->th[e == 0 ? first : last];
+                int k = e == 0 ? far_first : far_last;
+                double end = ends[e], nxt = k >= 0 ? g->th[k] : ends[1 - e];
                 double d_end = vals[e], d_nxt = dist(&D, nxt, NULL);
                 if (!isfinite(d_nxt)) continue;
                 Candidate *c = list_push(&cands);
@@ -994,6 +1099,7 @@ static int nearest_in(const Pose *P, const Scan *sc, const double *qr, const dou
                 c->t0 = 0.5 * (c->a + c->b);
                 c->lo = lo;
                 c->hi = hi;
+                c->end = reach[e] ? end : NAN;
             }
         }
         if (status) break;
@@ -1039,6 +1145,7 @@ static int nearest_in(const Pose *P, const Scan *sc, const double *qr, const dou
             c->b = fmin(hi, t_r);
             c->lo = lo;
             c->hi = hi;
+            c->end = NAN;
         }
     }
     free(d);
@@ -1050,9 +1157,16 @@ static int nearest_in(const Pose *P, const Scan *sc, const double *qr, const dou
         for (int i = 0; i < nc && status == 0; i++) {
             Candidate c = ((Candidate *)cands.v)[i];
             if (c.bound > upper_bound) continue;
-            Dist D = {P, qr, wt, c.s};
+            Dist D = {P, qr, wt, c.s, 0, 0.0, 0.0};
             Result r;
-            r.t = newton_min(&D, c.t0, c.a, c.b, c.lo, c.hi);
+            if (isnan(c.end)) {
+                r.t = newton_min(&D, c.t0, c.a, c.b, c.lo, c.hi);
+            } else { /* next to a reach event q is √-singular in θ1 and smooth in u */
+                Dist Du = {P, qr, wt, c.s, 1, c.end, c.end == c.a ? 1.0 : -1.0};
+                double top = sqrt(c.b - c.a);
+                double u = newton_min(&Du, sqrt(fabs(c.t0 - c.end)), 0.0, top, 0.0, top);
+                r.t = clamp(c.end + Du.sgn * u * u, c.a, c.b);
+            }
             r.s = c.s;
             r.val = dist(&D, r.t, r.q);
             if (isnan(r.val)) continue;
@@ -1094,22 +1208,27 @@ int armar_nearest(const double *T, const double *arm, const double *qr, const do
     Pose P;
     make_pose(T, arm, &P);
     double sols[4][7]; /* at θ1 = q_ref[0], else at the first probe θ1 ± 0.03·2^i with any */
-    int ns = solve_at(&P, qr[0], sols);
-    for (int k = 0; k < ns; k++) {
+    int ns = solve_at(&P, qr[0], sols, qr, wt), same = -1;
+    double same_dev = SAME_TOL;
+    for (int k = 0; k < ns; k++) { /* the nearer of the solutions within SAME_TOL of q_ref */
         double dev = 0.0;
         for (int j = 0; j < 7; j++) dev = fmax(dev, fabs(sols[k][j] - qr[j]));
-        if (dev <= SAME_TOL) {
-            memcpy(q_out, sols[k], sizeof(sols[k]));
-            info[0] = -1.0; /* q_ref itself: branch not looked up */
-            info[1] = sols[k][0];
-            info[2] = 0.0;
-            return 0;
+        if (dev <= same_dev) {
+            same = k;
+            same_dev = dev;
         }
+    }
+    if (same >= 0) {
+        memcpy(q_out, sols[same], sizeof(sols[same]));
+        info[0] = -1.0; /* q_ref itself: branch not looked up */
+        info[1] = sols[same][0];
+        info[2] = 0.0;
+        return 0;
     }
     for (int i = 0; i < PROBE_LEVELS && !ns && wt[0] > 0; i++) {
         double dd = 0.03 * ldexp(1.0, i);
-        int n1 = solve_at(&P, qr[0] - dd, sols);
-        ns = n1 + solve_at(&P, qr[0] + dd, sols + n1);
+        int n1 = solve_at(&P, qr[0] - dd, sols, qr, wt);
+        ns = n1 + solve_at(&P, qr[0] + dd, sols + n1, qr, wt);
     }
     double window[2], known = ns ? sols[0][0] : 0.0; /* a feasible θ1: on the grid */
     int use_window = 0;
@@ -1191,7 +1310,7 @@ int armar_scan(const double *T, const double *arm, const double *window, int n_s
 int armar_solve(const double *T, const double *arm, double th1, double *q) {
     Pose P;
     make_pose(T, arm, &P);
-    return solve_at(&P, th1, (double(*)[7])q);
+    return solve_at(&P, th1, (double(*)[7])q, NULL, NULL);
 }
 
 /* ArmarIK.solve_batch: for n poses Ts (n, 4, 4) and θ1s (n), both branches q (n, 2, 7),
@@ -1327,6 +1446,12 @@ int armar_verify(int n, int k, const double *Ts, const double *q, const double *
     return bad;
 }
 
+/* closed_form.stretch_gap: ‖w − S(ψ)‖ − (l_u + l_f) [m] (the same operations) */
+static double stretch_gap(const double *w, double ls, double lu, double lf) {
+    double dr = sqrt(w[0] * w[0] + w[1] * w[1]) - ls;
+    return sqrt(dr * dr + w[2] * w[2]) - (lu + lf);
+}
+
 /* ArmarIK.solve in one call: −2 when the wrist is within tau [m] of the stretched distance
  * (closed_form.stretch_gap; the caller solves that case), else the count k of solutions at
  * θ1 (q (2, 7)), or −3 when one of them fails check_one (the caller reports it) */
@@ -1335,8 +1460,7 @@ int armar_solve_checked(const double *T, const double *ctx, double tau, double t
     double lh = arm[0], ls = arm[1], lu = arm[2], lf = arm[3];
     double w[3];
     for (int i = 0; i < 3; i++) w[i] = T[4 * i + 3] - lh * T[4 * i];
-    double gap = hypot(hypot(w[0], w[1]) - ls, w[2]) - (lu + lf);
-    if (fabs(gap) <= tau) return -2;
+    if (fabs(stretch_gap(w, ls, lu, lf)) <= tau) return -2;
     int k = armar_solve(T, arm, th1, q);
     double defect = rotation_defect(T);
     for (int j = 0; j < k; j++)
@@ -1356,7 +1480,7 @@ void armar_solve_batch_checked(int n, const double *Ts, const double *ctx, doubl
         const double *T = Ts + 16 * i;
         double w[3];
         for (int a = 0; a < 3; a++) w[a] = T[4 * a + 3] - lh * T[4 * a];
-        if (fabs(hypot(hypot(w[0], w[1]) - ls, w[2]) - (lu + lf)) <= tau) {
+        if (fabs(stretch_gap(w, ls, lu, lf)) <= tau) {
             ok[2 * i] = ok[2 * i + 1] = 2;
             continue;
         }
