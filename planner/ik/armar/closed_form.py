@@ -25,9 +25,21 @@ wrapped into [lower − tol, lower − tol + 2π) and then tested against the up
 (θ3 and θ5 span more than a half-turn; ERRATA), accepted ones are clipped into the
 limits. Branch index 0 is σ = +1, index 1 is σ = −1.
 
+**The fold.** Where k/√(A² + B²) is within 1e-14 of ±1 (:func:`is_fold`) the two branches
+meet: δ = 0 or π, the elbow circle touches the wrist's sphere, the forearm is normal to the
+plane of θ1 (θ3 ∈ {0, π}) and θ1 is a reach event. There acos loses half the digits (δ is
+known to √(2 · 1e-14) ≈ 1.4e-7 rad), while every δ' of that band closes the chain to
+rounding: :func:`fold_member` takes the member of the band within the limits (in
+``nearest``, the one nearest to q_ref) instead of the computed δ, which with θ2 on its
+limit put θ2 or another joint beyond it by up to ~1e-8.
+
 Two implementations of the same equations: :func:`solve_scalar` (plain ``math``, for
 single calls) and :func:`solve_arrays` (NumPy, broadcast over any number of poses and
-θ1 values: batches, interval scans).
+θ1 values: batches, interval scans). Both, and the compiled θ1 search (theta1_search.c),
+do the same floating-point operations (√(x² + y²), no hypot; cos and sin of θ2 by the
+addition formulas, of θ3 and θ5 from the arguments of their atan2), so they give the
+same values: near the stretched elbow θ3 and θ5 amplify a one-ulp difference to ~ε / sin²θ4,
+enough for an interval end accepted by one form to be refused by another.
 """
 
 from __future__ import annotations
@@ -47,6 +59,7 @@ __all__ = [
     "branch_scalar",
     "fold_member",
     "is_fold",
+    "pair_margin",
     "scanned_margin",
     "solve_arrays",
     "solve_scalar",
@@ -87,10 +100,10 @@ def clip_to_limits(q, lower, upper) -> list[float]:
 
     Where θ3 or θ5 is outside its range, (θ3, θ5) moves along θ3 − θ5 (their sum Σ kept) to the
     nearest point within both ranges, θ3 ∈ [max(l3, Σ − u5), min(u3, Σ − l5)], when there is
-    one (plain clipping otherwise): near the stretched elbow the two turn about nearly one
-    axis, the closed form's error lies along θ3 − θ5 (both can be outside, on opposite sides),
-    and a move δ along it changes the pose by δ · 2 sin(θ4 / 2) ≤ δ instead of δ (plain
-    clipping; used for θ4 ≥ 60°).
+    one (else θ3 is clipped and θ5 = Σ − θ3 clipped: Σ changes by its own excess only). Near
+    the stretched elbow the two turn about nearly one axis, the closed form's error lies along
+    θ3 − θ5 (both can be outside, on opposite sides), and a move δ along it changes the pose
+    by δ · 2 sin(θ4 / 2) ≤ δ instead of δ (plain clipping; used for θ4 ≥ 60°).
     """
     x = [min(max(v, lo), hi) for v, lo, hi in zip(q, lower, upper, strict=True)]
     if q[3] < math.pi / 3 and (x[2] != q[2] or x[4] != q[4]):
@@ -98,7 +111,7 @@ def clip_to_limits(q, lower, upper) -> list[float]:
         a, b = max(lower[2], total - upper[4]), min(upper[2], total - lower[4])
         if a <= b:
             x[2] = min(max(q[2], a), b)
-            x[4] = min(max(total - x[2], lower[4]), upper[4])
+        x[4] = min(max(total - x[2], lower[4]), upper[4])
     return x
 
 
@@ -172,7 +185,9 @@ def _forearm_and_wrist(lengths, w, R, elbow, s: int, lower, upper, d=None):
     r3 = math.sqrt(x3 * x3 + y3 * y3)
     c3, s3 = (x3 / r3, y3 / r3) if r3 > 0.0 else (1.0, 0.0)
     rest = _wrist_angles(R, c1, s1, c2, s2, c3, s3, c4, s4, lower, upper)
-    return None if rest is None else (th2, th3, *rest)
+    if rest is None or (upper is not None and pair_margin(th3, rest[0], lower, upper) < -tol):
+        return None
+    return (th2, th3, *rest)
 
 
 def _wrist_angles(R, c1, s1, c2, s2, c3: float, s3: float, c4: float, s4: float, lower, upper):
@@ -277,10 +292,15 @@ def is_fold(elbow) -> bool:
 
 
 def within_limits(q, lower, upper) -> bool:
-    """Say whether q (7 angles) is within the limits: LIMIT_TOL, widened for θ3, θ5 (conditioned_tol)."""
+    """Say whether q (7 angles) is within the limits.
+
+    To LIMIT_TOL, widened for θ3, θ5 (conditioned_tol), their sum within its range
+    (:func:`pair_margin` ≥ −LIMIT_TOL).
+    """
     wide = LIMIT_TOL + conditioned_tol(math.sin(q[3]))
     tols = (LIMIT_TOL, LIMIT_TOL, wide, LIMIT_TOL, wide, LIMIT_TOL, LIMIT_TOL)
-    return all(lo - tol <= x <= hi + tol for x, lo, hi, tol in zip(q, lower, upper, tols, strict=True))
+    each = all(lo - tol <= x <= hi + tol for x, lo, hi, tol in zip(q, lower, upper, tols, strict=True))
+    return each and pair_margin(q[2], q[4], lower, upper) >= -LIMIT_TOL
 
 
 def fold_member(lengths, lower, upper, w, R, elbow, th1: float, s: int, *, q_ref=None, weights=None):
@@ -456,9 +476,10 @@ def stretched_family(lengths, lower, upper, w, R, th1: float) -> StretchedFamily
 def scanned_margin(q, lower, upper) -> float:
     """Smallest signed circular distance (rad) of θ3, θ5, θ6, θ7 to their ranges (scalar).
 
-    θ3's and θ5's include their :func:`conditioned_tol` at θ4 = q[3] (their limits widened by it).
+    θ3's and θ5's include their :func:`conditioned_tol` at θ4 = q[3] (their limits widened by it),
+    and :func:`pair_margin` joins them.
     """
-    m = math.inf
+    m = pair_margin(q[2], q[4], lower, upper)
     extra = conditioned_tol(math.sin(q[3]))
     for j in _SCANNED:
         lo, hi = lower[j], upper[j]
@@ -466,6 +487,24 @@ def scanned_margin(q, lower, upper) -> float:
         mj = min(x - lo, hi - x) if x <= hi else -min(x - hi, lo + _TWO_PI - x)
         m = min(m, mj + extra if j in (2, 4) else mj)
     return m
+
+
+def pair_margin(th3: float, th5: float, lower, upper) -> float:
+    """Return min(d3 + d5, u3 + u5) + LIMIT_TOL [rad]: how far θ3 + θ5 is inside [l3 + l5, u3 + u5].
+
+    d_j = θ_j − l_j and u_j = u_j − θ_j with θ_j taken within a half-turn of its range's middle.
+    θ3 and θ5 are each allowed :func:`conditioned_tol` beyond their limits (their error lies along
+    θ3 − θ5), but their sum is exact: ≥ −LIMIT_TOL here (the sum within 2 LIMIT_TOL of its
+    range) is what lets :func:`clip_to_limits` move them inside without changing the pose.
+    """
+    x3, x5 = _centered(th3, lower[2], upper[2]), _centered(th5, lower[4], upper[4])
+    return min((x3 - lower[2]) + (x5 - lower[4]), (upper[2] - x3) + (upper[4] - x5)) + LIMIT_TOL
+
+
+def _centered(x: float, lo: float, hi: float) -> float:
+    """X moved by whole turns into [m − π, m + π), m = (lo + hi) / 2."""
+    m = 0.5 * (lo + hi)
+    return m + ((x - m + math.pi) % _TWO_PI - math.pi)
 
 
 def _wrap(x: float, lo: float) -> float:
@@ -580,11 +619,15 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     widen = np.zeros(shape + (1, 7))
     widen[..., 0, 2] = widen[..., 0, 4] = extra
     inlim = (q >= lower - tol - widen) & (q <= upper + tol + widen)
+    pair = _pair_margin_arr(q[..., 2], q[..., 4], lower, upper)  # θ3 + θ5 within its range
+    inlim[..., 2] &= pair >= -tol
+    inlim[..., 4] &= pair >= -tol
     exists = np.repeat(np.reshape(exists1, shape + (1,)), 2, axis=-1)
     margin = None
     if margins:
         margin = _circular_margin(q[..., _SCANNED], lower[_SCANNED], upper[_SCANNED])
         margin[..., :2] += extra[..., None, None]
+        margin[..., :2] = np.minimum(margin[..., :2], pair[..., None])
     with np.errstate(invalid="ignore"):
         fold = exists1 & ((ratio + _EPS >= 1.0) | (ratio - _EPS <= -1.0))
     if np.any(fold):  # the branches meet (is_fold): the scalar fold_member there (few points)
@@ -619,10 +662,13 @@ def _fold_rows(lengths, lower, upper, w, R, th1, fold, q, inlim, margin) -> None
             q[idx + (s,)] = x
             widen = np.zeros(7)
             widen[[2, 4]] = conditioned_tol(math.sin(x[3]))
-            inlim[idx + (s,)] = (x >= lower - LIMIT_TOL - widen) & (x <= upper + LIMIT_TOL + widen)
+            pair = pair_margin(x[2], x[4], lo_l, hi_l)
+            inside = (x >= lower - LIMIT_TOL - widen) & (x <= upper + LIMIT_TOL + widen)
+            inside[[2, 4]] &= pair >= -LIMIT_TOL
+            inlim[idx + (s,)] = inside
             if margin is not None:
                 m = _circular_margin(x[_SCANNED], lower[_SCANNED], upper[_SCANNED])
-                m[:2] += widen[2]
+                m[:2] = np.minimum(m[:2] + widen[2], pair)
                 margin[idx + (s,)] = m
 
 
@@ -638,6 +684,14 @@ def _circular_margin(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarra
     return 0.5 * (hi - lo) - np.abs(d)
 
 
+def _pair_margin_arr(th3: np.ndarray, th5: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """:func:`pair_margin` on arrays (the same operations)."""
+    m3, m5 = 0.5 * (lower[2] + upper[2]), 0.5 * (lower[4] + upper[4])
+    x3 = m3 + (np.mod(th3 - m3 + math.pi, _TWO_PI) - math.pi)
+    x5 = m5 + (np.mod(th5 - m5 + math.pi, _TWO_PI) - math.pi)
+    return np.minimum((x3 - lower[2]) + (x5 - lower[4]), (upper[2] - x3) + (upper[4] - x5)) + LIMIT_TOL
+
+
 def _wrap_arr(x: np.ndarray, lo: float, slack: float = LIMIT_TOL) -> np.ndarray:
     return lo - slack + np.mod(x - lo + slack, _TWO_PI)
 
@@ -650,7 +704,7 @@ def _clip_arrays(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
     a = np.maximum(lower[2], total - upper[4])
     b = np.minimum(upper[2], total - lower[4])
     with np.errstate(invalid="ignore"):
-        move = bent & ((q[..., 2] != raw3) | (q[..., 4] != raw5)) & (a <= b)
-    th3 = np.minimum(np.maximum(raw3, a), b)
+        move = bent & ((q[..., 2] != raw3) | (q[..., 4] != raw5))
+        th3 = np.where(a <= b, np.minimum(np.maximum(raw3, a), b), q[..., 2])
     q[..., 2] = np.where(move, th3, q[..., 2])
     q[..., 4] = np.where(move, np.clip(total - th3, lower[4], upper[4]), q[..., 4])

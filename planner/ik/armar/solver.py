@@ -378,7 +378,11 @@ class ArmarIK:
         D ≥ w_1 (θ1 − q_ref,1)² confines the search to |θ1 − q_ref,1| ≤ √(U / w_1), and that
         feasible θ1 joins the scan grid (with several joints on their limits the feasible set
         around it can be narrower than the grid resolves).
-        Near the stretched arm (θ4 → 0) dq/dθ1 is unbounded and the distance is exact
+        Next to a reach end q(θ1) is √-singular, and the interval's cell there is searched in
+        u = √|θ1 − end|; at the end itself the two branches meet (θ3 ∈ {0, π}) and the member
+        of the rounding band of δ nearest to q_ref is taken
+        (:func:`planner.ik.armar.closed_form.fold_member`), so ``nearest(fk(q), q)`` returns
+        q there too. Near the stretched arm (θ4 → 0) dq/dθ1 is unbounded and the distance is exact
         only to ~1e-8. At the stretched arm itself (the wrist within rounding of l_u + l_f
         from S(ψ), θ4 = 0) θ1 = ψ is the only feasible value and only θ3 + θ5 is fixed:
         the minimum over that family is closed-form

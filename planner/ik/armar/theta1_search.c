@@ -58,6 +58,7 @@ typedef struct {
 } Elbow;
 
 static int fold_pick(const Pose *P, const Elbow *e, double th1, int s, const double *qr, const double *wt, double *q);
+static double pair_margin(const Pose *P, double th3, double th5);
 
 /* Python's float x % m (result with the sign of m) */
 static double pymod(double x, double m) {
@@ -170,6 +171,7 @@ static int forearm_and_wrist(const Pose *P, const Elbow *e, int s, int check, do
     double c5 = r5 > 0.0 ? -ox / r5 : 1.0, s5 = r5 > 0.0 ? -oy / r5 : 0.0;
     double th5 = wrap35(atan2(-oy, -ox), P->lo[4]);
     if (check && !(th5 >= P->lo[4] - tol35 && th5 <= P->hi[4] + tol35)) return 0;
+    if (check && pair_margin(P, th3, th5) < -LIMIT_TOL) return 0;
     double th6 = atan2(-oz, -c5 * ox - s5 * oy);
     if (check && (th6 < P->lo[5] - LIMIT_TOL || th6 > P->hi[5] + LIMIT_TOL)) return 0;
     double th7 = atan2(-s5 * nx + c5 * ny, s5 * ax - c5 * ay);
@@ -182,7 +184,8 @@ static int forearm_and_wrist(const Pose *P, const Elbow *e, int s, int check, do
 }
 
 /* closed_form.clip_to_limits: q (7) clipped into the limits in place, θ3 + θ5 kept where
- * θ4 < 60° ((θ3, θ5) moved along θ3 − θ5 to the nearest point within both ranges, if any) */
+ * θ4 < 60° ((θ3, θ5) moved along θ3 − θ5 to the nearest point within both ranges, if any;
+ * else θ3 clipped and θ5 = Σ − θ3 clipped) */
 static void clip_q(const Pose *P, double *q) {
     double raw3 = q[2], raw5 = q[4];
     int bent = q[3] < PI / 3;
@@ -190,8 +193,7 @@ static void clip_q(const Pose *P, double *q) {
     if (!bent || (q[2] == raw3 && q[4] == raw5)) return;
     double total = raw3 + raw5;
     double a = dmax(P->lo[2], total - P->hi[4]), b = dmin(P->hi[2], total - P->lo[4]);
-    if (!(a <= b)) return;
-    q[2] = clamp(raw3, a, b);
+    if (a <= b) q[2] = clamp(raw3, a, b);
     q[4] = clamp(total - q[2], P->lo[4], P->hi[4]);
 }
 
@@ -247,14 +249,31 @@ static double joint_margin(const Pose *P, int j, double x) {
     return x <= hi ? dmin(x - lo, hi - x) : -dmin(x - hi, lo + TWO_PI - x);
 }
 
+/* closed_form.pair_margin: how far θ3 + θ5 is inside [l3 + l5, u3 + u5], plus LIMIT_TOL */
+static double pair_margin(const Pose *P, double th3, double th5) {
+    double m3 = 0.5 * (P->lo[2] + P->hi[2]), m5 = 0.5 * (P->lo[4] + P->hi[4]);
+    double x3 = m3 + (pymod(th3 - m3 + PI, TWO_PI) - PI), x5 = m5 + (pymod(th5 - m5 + PI, TWO_PI) - PI);
+    return dmin((x3 - P->lo[2]) + (x5 - P->lo[4]), (P->hi[2] - x3) + (P->hi[4] - x5)) + LIMIT_TOL;
+}
+
+/* the margins of θ3, θ5, θ6, θ7 into mg (4): each its signed distance, θ3's and θ5's widened by
+ * conditioned_tol(s4) and at most pair_margin (solve_arrays' margins) */
+static void scanned_margins(const Pose *P, const double *q, double s4, double *mg) {
+    double extra = conditioned_tol(s4), pair = pair_margin(P, q[2], q[4]);
+    for (int k = 0; k < 4; k++) mg[k] = joint_margin(P, SCANNED[k], q[SCANNED[k]]) + (k < 2 ? extra : 0.0);
+    mg[0] = dmin(mg[0], pair);
+    mg[1] = dmin(mg[1], pair);
+}
+
 /* closed_form.scanned_margin: the smallest of those of θ3, θ5, θ6, θ7 */
 static double margin_of(const Pose *P, const double *q) {
-    double m = INFINITY, extra = conditioned_tol(sin(q[3]));
+    double m = pair_margin(P, q[2], q[4]), extra = conditioned_tol(sin(q[3]));
     for (int k = 0; k < 4; k++) m = dmin(m, joint_margin(P, SCANNED[k], q[SCANNED[k]]) + (k < 2 ? extra : 0.0));
     return m;
 }
 
-/* the joints within their limits to LIMIT_TOL, θ3's and θ5's widened by conditioned_tol(s4) */
+/* the joints within their limits to LIMIT_TOL, θ3's and θ5's widened by conditioned_tol(s4);
+ * all seven (n = 7): also θ3 + θ5 within its range (pair_margin ≥ −LIMIT_TOL) */
 static int within(const Pose *P, const double *q, const int *joints, int n, double s4) {
     double wide = LIMIT_TOL + conditioned_tol(s4);
     for (int k = 0; k < n; k++) {
@@ -262,7 +281,7 @@ static int within(const Pose *P, const double *q, const int *joints, int n, doub
         double tol = (j == 2 || j == 4) ? wide : LIMIT_TOL;
         if (!(q[j] >= P->lo[j] - tol && q[j] <= P->hi[j] + tol)) return 0;
     }
-    return 1;
+    return n < 7 || pair_margin(P, q[2], q[4]) >= -LIMIT_TOL;
 }
 
 static const int ALL[7] = {0, 1, 2, 3, 4, 5, 6};
@@ -336,8 +355,7 @@ static void evaluate_branch(const Pose *P, const Elbow *e, double th1, int s, Po
         pt->exists = 1;
         pt->ok = fold_pick(P, e, th1, s, NULL, NULL, q);
         pt->base = within(P, q, CLOSED, 3, e->s4);
-        double extra = conditioned_tol(e->s4);
-        for (int k = 0; k < 4; k++) pt->mg[k] = joint_margin(P, SCANNED[k], q[SCANNED[k]]) + (k < 2 ? extra : 0.0);
+        scanned_margins(P, q, e->s4, pt->mg);
         return;
     }
     q[0] = th1;
@@ -352,8 +370,7 @@ static void evaluate_branch(const Pose *P, const Elbow *e, double th1, int s, Po
     }
     forearm_and_wrist(P, e, s, 0, q);
     pt->ok = within(P, q, ALL, 7, e->s4);
-    double extra = conditioned_tol(e->s4);
-    for (int k = 0; k < 4; k++) pt->mg[k] = joint_margin(P, SCANNED[k], q[SCANNED[k]]) + (k < 2 ? extra : 0.0);
+    scanned_margins(P, q, e->s4, pt->mg);
 }
 
 /* branch s at θ1 (s = 2: both, into pt[0] and pt[1]) */
@@ -570,8 +587,7 @@ static void margins_at(const Pose *P, double th1, int s, double *mg) {
         return;
     }
     forearm_and_wrist(P, &e, s, 0, q);
-    double extra = conditioned_tol(e.s4);
-    for (int k = 0; k < 4; k++) mg[k] = joint_margin(P, SCANNED[k], q[SCANNED[k]]) + (k < 2 ? extra : 0.0);
+    scanned_margins(P, q, e.s4, mg);
 }
 
 /* intervals._section_search for one bracket [a, b] of branch s: maximize v = sign × (smallest
