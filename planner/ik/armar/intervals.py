@@ -23,6 +23,12 @@ gives ψ (ψ + π) itself, the double point where the condition can hold at one 
 reach root at c = 1, the stretched arm (θ4 = 0, ‖w − S(ψ)‖ = l_u + l_f), is not scanned:
 θ1 = ψ is then the only feasible value and the solutions form a θ3/θ5 family
 (:func:`planner.ik.armar.closed_form.stretched_family`, used by ArmarIK before any scan).
+At any other reach event the two branches meet (θ3 ∈ {0, π}; a fold,
+:func:`planner.ik.armar.closed_form.is_fold`), where the grid point's solution is the member
+of δ's rounding band within the limits (:func:`planner.ik.armar.closed_form.fold_member`):
+with θ2 on its limit there, the computed δ alone put a joint ~1e-8 beyond its limit and the
+feasible θ1 (sometimes a single point) was lost. θ3 + θ5 counts as a limit of its own
+(:func:`planner.ik.armar.closed_form.pair_margin`, in the margins of θ3 and θ5).
 The limits of θ3, θ5, θ6 and θ7 have no such closed form. So: the closed-form breakpoints
 and a uniform grid of step ≤ π/``n_scan`` (at least 3 points between consecutive breakpoints) are evaluated
 at once by :func:`planner.ik.armar.closed_form.solve_arrays`, for both branches σ = ±1; every
