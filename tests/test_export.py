@@ -344,6 +344,9 @@ def test_bad_arguments_are_refused(tmp_path, panda_retimed):
         export.joint_trajectory(traj, rate=-1.0)
     with pytest.raises(pl.InvalidInput, match="rate"):
         export.joint_trajectory(traj, rate=float("nan"))
+    for tiny in (5e-324, 1e-300, 1e-12):  # a period of inf (or beyond int64) nanoseconds
+        with pytest.raises(pl.InvalidInput, match=r"rate \[Hz\]"):
+            export.joint_trajectory(traj, rate=tiny)
     with pytest.raises(pl.InvalidInput, match="cap"):
         export.joint_trajectory(traj, rate=1e6)  # 2.6 million points
     with pytest.raises(pl.InvalidInput, match="tol"):

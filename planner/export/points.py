@@ -30,12 +30,15 @@ from planner.errors import NotConverged
 from planner.export.quintic import deviation, normalized_taylor
 from planner.trajectory import Trajectory
 
-__all__ = ["QuinticPoints", "points", "DEFAULT_TOL", "MIN_TOL", "MAX_RATE"]
+__all__ = ["QuinticPoints", "points", "DEFAULT_TOL", "MIN_TOL", "MIN_RATE", "MAX_RATE"]
 
 #: [rad] The default bound on |quintic − motion| of the fewest points.
 DEFAULT_TOL = 1e-6
 #: [rad] The smallest tolerance taken: the bound's own rounding is ≲ 10⁻¹⁴ rad.
 MIN_TOL = 1e-9
+#: [Hz] The lowest rate (a point every 11.6 days): its period in nanoseconds, 10¹⁵, is exact
+#: in float64 and far inside int64 (a rate of 5e-324 Hz would make it infinite).
+MIN_RATE = 1e-6
 #: [Hz] The highest rate (one point per microsecond).
 MAX_RATE = 1e6
 
@@ -211,7 +214,8 @@ def points(traj: Trajectory, *, rate=None, tol=DEFAULT_TOL) -> QuinticPoints:
     traj : Trajectory
         The motion (its :attr:`~planner.Trajectory.polynomial`).
     rate : float, optional
-        Uniform point rate f [Hz], 0 < f ≤ :data:`MAX_RATE`; duration · f + 2 ≤ ``MAX_SAMPLES``.
+        Uniform point rate f [Hz], :data:`MIN_RATE` ≤ f ≤ :data:`MAX_RATE`; duration · f + 2 ≤
+        ``MAX_SAMPLES``.
     tol : float
         [rad] The bound of the fewest points, in [:data:`MIN_TOL`, 1] (ignored with ``rate``).
 
@@ -229,7 +233,7 @@ def points(traj: Trajectory, *, rate=None, tol=DEFAULT_TOL) -> QuinticPoints:
     check_instance(traj, "traj", Trajectory, "a planner.Trajectory")
     motion = _Motion(traj)
     if rate is not None:
-        rate = check_positive(rate, "rate [Hz]", max=MAX_RATE)
+        rate = check_positive(rate, "rate [Hz]", min=MIN_RATE, max=MAX_RATE)
         check_size(
             traj.duration * rate + 2, f"points (duration {traj.duration:g} s at {rate:g} Hz)", cap=MAX_SAMPLES
         )
