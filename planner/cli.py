@@ -46,7 +46,7 @@ import warnings
 import numpy as np
 
 from planner._entry import STOP_SIGNALS, interrupted_line
-from planner.errors import InvalidInput, PlannerError, Unreachable
+from planner.errors import InvalidInput, PlannerError, ProblemFileError, Unreachable
 
 
 class Progress:
@@ -94,16 +94,14 @@ def _list(args, term) -> tuple[int, str]:
     for name in problems.shipped():
         if name in missing:
             raw = problems.suite.read_table(name)
-            kind = "follow" if "follow" in raw else "reach"
-            ctrls = ", ".join(
-                str(c.get("name", "?")) for c in raw.get("controller", []) if isinstance(c, dict)
-            )
+            kind = "follow" if "follow" in raw else "task" if "via" in raw or "pick_place" in raw else "reach"
+            names = [str(c.get("name", "?")) for c in raw.get("controller", []) if isinstance(c, dict)]
             note = f"needs: {missing[name]} ({_ROBOTS_EXTRA})"
-            rows.append((name, "urdf", kind, ctrls, str(raw.get("description", "")), note))
+            rows.append((name, "urdf", kind, _controllers(names), str(raw.get("description", "")), note))
             continue
         p = problems.load(name)
-        kind = "follow" if p.follow_poses is not None else "reach"
-        ctrls = ", ".join(c.name for c in p.controllers)
+        kind = "follow" if p.follow_poses is not None else "task" if p.task is not None else "reach"
+        ctrls = _controllers([c.name for c in p.controllers])
         rows.append((name, p.arm.name, kind, ctrls, p.description, None))
     width = max(len(r[0]) for r in rows)
     lines = []
@@ -116,6 +114,11 @@ def _list(args, term) -> tuple[int, str]:
     extra = f"; {len(missing)} {verb} a data package not installed here" if missing else ""
     lines.append(f"\n{len(rows)} problems in {problems.shipped_dir()}{extra}")
     return 0, "\n".join(lines)
+
+
+def _controllers(names: list[str]) -> str:
+    """Return the ``controllers:`` entry of ``planner list``: the names, or what a task problem runs."""
+    return ", ".join(names) if names else "none (a minimum-jerk task: the optimum through its via points)"
 
 
 @contextlib.contextmanager
@@ -170,9 +173,17 @@ def _run(args, term) -> tuple[int, str]:
 def _plan(args, term) -> tuple[int, str]:
     """``planner plan``: solve a plan problem; write <name>.npz and <name>.csv; one summary line."""
     from planner.planning import plan
-    from planner.planning.problem import load_plan
+    from planner.planning.problem import is_plan_problem, load_plan
+    from planner.problems.suite import resolve
 
-    problem = load_plan(args.problem)
+    path = resolve(args.problem)  # a file, or a shipped problem's name
+    if not is_plan_problem(path):
+        raise ProblemFileError(
+            f"{path}: a reaching problem (no [goal] table): `planner run` or `planner compare` "
+            "solves it; `planner plan` needs a [goal] (problems/README.md, plan problems)",
+            path=path,
+        )
+    problem = load_plan(path)
     with _output(args.out) as out:
         traj = plan(problem.arm, problem.scene, problem.start, problem.goal, dt=args.dt, **problem.options)
         files = [f"{problem.name}.npz", f"{problem.name}.csv"]

@@ -59,6 +59,13 @@ def test_list_names_every_shipped_problem(capsys):
     for name in pl.problems.shipped():
         assert name in out
     assert f"{len(pl.problems.shipped())} problems" in out
+    listed = [line for line in out.splitlines() if "controllers:" in line]
+    entries = [line.split("controllers:", 1)[1].strip() for line in listed]
+    assert len(entries) == len(pl.problems.shipped()) and all(entries), out  # never an empty entry
+    for name in pl.problems.shipped():
+        if pl.problems.suite.read_table(name).keys() & {"via", "pick_place"}:
+            row = next(line for line in out.splitlines() if line.startswith(name + " "))
+            assert row.split()[2] == "task", row
 
 
 def test_malformed_file_one_line_exit_2_nothing_written(tmp_path):
@@ -87,6 +94,29 @@ def test_bad_names_exit_2(capsys, tmp_path, args, phrase):
     assert main([*args, "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert len(err.splitlines()) == 1 and phrase in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("name", pl.problems.shipped())
+def test_plan_takes_a_shipped_name_and_says_a_reaching_problem_is_not_a_plan(capsys, tmp_path, name):
+    """``planner plan NAME``: the name is resolved as ``run`` does; a problem without [goal] is named so.
+
+    Not "cannot read problem file" (the name taken as a path), nor a complaint about a key of
+    the plan schema (``robot.kind``, ``robot.file``) the reaching file never meant.
+    """
+    assert main(["plan", name, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and f"{name}.toml: a reaching problem (no [goal] table)" in err, err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", ["run", "compare", "sweep"])
+def test_a_plan_problem_given_to_a_reaching_command_is_named_as_such(capsys, tmp_path, command):
+    """A file with [goal] given to ``run`` / ``compare`` / ``sweep``: one line naming it a plan problem."""
+    plan_file = write(tmp_path, HOAP2_REACH.replace("[target]", "[goal]"), "p.toml")
+    assert main([command, plan_file, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "p.toml: a plan problem" in err and "planner plan" in err, err
     assert not (tmp_path / "out").exists()
 
 

@@ -1026,7 +1026,14 @@ def load(path) -> Problem:
     from planner.problems.suite import resolve
 
     path = resolve(path)
-    root = _Table(_read_toml(path), path, "")
+    data = _read_toml(path)
+    if isinstance(data.get("goal"), dict) and "target" not in data:
+        raise ProblemFileError(
+            f"{path}: a plan problem (a [goal] table, no target): `planner plan` solves it "
+            "(planner.planning.problem.load_plan reads it)",
+            path=path,
+        )
+    root = _Table(data, path, "")
     name = root.name("name", os.path.splitext(os.path.basename(path))[0])
     description = root.string("description", "")
     arm, robot = _robot(root.table("robot", required=True))
