@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import os
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -49,10 +50,16 @@ if TYPE_CHECKING:
 
     from planner.problems.files import Problem
 
-__all__ = ["run", "SweepResult", "DEFAULT_SAMPLES", "DEFAULT_SEED"]
+__all__ = ["run", "SweepResult", "DEFAULT_SAMPLES", "DEFAULT_SEED", "MAX_CASES", "MAX_WORKERS_PER_CORE"]
 
 DEFAULT_SAMPLES = 100
 DEFAULT_SEED = 0
+#: Cases of one sweep at most (targets × parameter combinations × row groups), refused before a
+#: target is drawn: their grid alone holds about 0.35 kB per case (a million: 0.35 GB, minutes to
+#: draw and hash on one core).
+MAX_CASES = 1_000_000
+#: Local worker processes at most per core (each imports Pinocchio and CasADi, ~150 MB).
+MAX_WORKERS_PER_CORE = 4
 CHUNK_ROWS = 64  # rows per chunk at most ...
 FLUSH_SECONDS = 2.0  # ... or whatever finished in this many seconds
 
@@ -118,6 +125,7 @@ def prepare(problem, *, samples=None, seed=None, params=None, min_distance: floa
     samples = spec.samples if samples is None and spec.samples else samples or DEFAULT_SAMPLES
     seed = spec.seed if seed is None and spec.seed is not None else (DEFAULT_SEED if seed is None else seed)
     params = _params(params) if params else dict(spec.params)
+    _check_cases(samples, params, len(_cases.groups(prob)))
     names = {n for _, rows in _cases.groups(prob) for n in rows}
     for row in spec.expect:
         if row not in names:
@@ -130,6 +138,38 @@ def prepare(problem, *, samples=None, seed=None, params=None, min_distance: floa
     return prob, spec, samples, seed, params, grid
 
 
+def _check_cases(samples, params: dict, groups: int) -> None:
+    """Refuse a grid of more than :data:`MAX_CASES` cases, before anything is drawn or allocated.
+
+    cases = samples × Π_k |values_k| × groups (the row groups: one per controller, one for the
+    optimum).
+    """
+    if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
+        raise InvalidInput(f"samples must be an integer ≥ 1, got {samples!r}")
+    combinations = math.prod(len(values) for values in params.values())
+    cases = samples * combinations * groups
+    if cases > MAX_CASES:
+        raise InvalidInput(
+            f"--samples {samples}: {samples} targets × {combinations} parameter combinations × {groups} "
+            f"row groups make {cases:,} cases, beyond the cap of {MAX_CASES:,} per sweep"
+        )
+
+
+def _local_workers(workers: int | None, cases: int) -> int:
+    """Return the local pool's size: ``workers`` (default: every core), at most one per case.
+
+    Beyond :data:`MAX_WORKERS_PER_CORE` per core: InvalidInput (processes that only compete for
+    the cores and the memory).
+    """
+    cores = os.cpu_count() or 1
+    if workers is not None and workers > MAX_WORKERS_PER_CORE * cores:
+        raise InvalidInput(
+            f"--workers {workers}: more than {MAX_WORKERS_PER_CORE} per core ({cores} cores here); "
+            "a Dask cluster (--scheduler) runs on more machines"
+        )
+    return max(1, min(workers or cores, cases))
+
+
 def _results(todo, *, workers, scheduler, client):
     from planner.sweep import execute
 
@@ -137,7 +177,7 @@ def _results(todo, *, workers, scheduler, client):
         return execute.dask_results(todo, client)
     if scheduler is not None:
         return _on_scheduler(todo, scheduler)
-    return execute.local_results(todo, workers or os.cpu_count() or 1)
+    return execute.local_results(todo, _local_workers(workers, len(todo)))
 
 
 def _on_scheduler(todo, address: str):
@@ -202,6 +242,8 @@ def run(
         raise InvalidInput("give a Dask scheduler address or a client, not both")
     if workers is not None and (not isinstance(workers, int) or isinstance(workers, bool) or workers < 1):
         raise InvalidInput(f"--workers must be an integer ≥ 1, got {workers!r}")
+    if scheduler is None and client is None:
+        _local_workers(workers, 1)  # refused before any work
     prob, spec, samples, seed, params, grid = prepare(
         problem, samples=samples, seed=seed, params=params, min_distance=min_distance
     )

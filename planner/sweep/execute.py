@@ -241,7 +241,33 @@ def _exit_with(parent: int) -> None:
 
 def _context():
     methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    _start_helpers(context)
+    return context
+
+
+def _start_helpers(context) -> None:
+    """Start multiprocessing's resource tracker (and the forkserver) with SIGHUP blocked in them.
+
+    The tracker ignores SIGINT and SIGTERM but not SIGHUP, which a closing terminal sends to
+    its whole foreground process group: it died there, and the pool's cleanup relaunched it,
+    which printed "resource_tracker: process died unexpectedly" and a KeyError traceback per
+    semaphore. A blocked signal stays blocked across fork and exec, so the helpers started
+    here never see one; they end when this process does (their pipes close). In this process
+    the mask is restored at once: a SIGHUP that came meanwhile is delivered then.
+    """
+    from multiprocessing import forkserver, resource_tracker
+
+    hangup = getattr(signal, "SIGHUP", None)
+    if hangup is None or not hasattr(signal, "pthread_sigmask"):
+        return
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {hangup})
+    try:
+        resource_tracker.ensure_running()
+        if context.get_start_method() == "forkserver":
+            forkserver.ensure_running()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
 def _stop(pool: cf.ProcessPoolExecutor) -> None:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner._checks import MAX_SEED
 from planner.errors import InvalidInput
 
 __all__ = ["Target", "draw", "MIN_DISTANCE", "MAX_DRAWS_PER_TARGET"]
@@ -61,7 +62,7 @@ def draw(arm, q0, samples: int, *, seed: int, pose: bool = False, min_distance: 
     samples : int
         Number of targets (≥ 1).
     seed : int
-        Seed of the generator (≥ 0).
+        Seed of the generator (0 ≤ seed ≤ 2⁶³ − 1).
     pose : bool
         Return hand poses (4, 4) as the targets (else hand positions (3,)).
 
@@ -71,8 +72,8 @@ def draw(arm, q0, samples: int, *, seed: int, pose: bool = False, min_distance: 
     """
     if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
         raise InvalidInput(f"samples must be an integer ≥ 1, got {samples!r}")
-    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-        raise InvalidInput(f"seed must be an integer ≥ 0, got {seed!r}")
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
+        raise InvalidInput(f"seed must be an integer ≥ 0 and ≤ {MAX_SEED}, got {seed!r}")
     rng = np.random.default_rng(seed)
     start = arm.position(np.asarray(q0, dtype=float))
     out: list[Target] = []
