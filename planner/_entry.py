@@ -32,8 +32,18 @@ def install() -> None:
 
 
 def main() -> int:
-    """Run the ``planner`` command (:func:`planner.cli.main`) with the stop signals handled throughout."""
+    """Run the ``planner`` command (:func:`planner.cli.main`) with the stop signals handled throughout.
+
+    Once the command has returned (its output written and printed), the stop signals are
+    ignored: the interpreter's shutdown (about a second after a sweep, freeing Pinocchio,
+    CasADi and the pool) resets every Python handler to the default action, so a signal then
+    killed the process with no line and a negative status, as if the finished run had failed.
+    """
     install()
     from planner.cli import main as run
 
-    return run()
+    try:
+        return run()
+    finally:
+        for signum in STOP_SIGNALS:
+            signal.signal(signum, signal.SIG_IGN)

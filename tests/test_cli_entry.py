@@ -38,6 +38,28 @@ def test_a_stop_signal_before_the_command_starts_gives_its_line_and_code(signum)
     assert run.stderr == interrupted_line(signum) + "\n"
 
 
+@pytest.mark.parametrize("signum", STOP_SIGNALS, ids=[signal.Signals(s).name for s in STOP_SIGNALS])
+def test_a_stop_signal_after_the_command_finished_leaves_its_outcome(signum):
+    """A signal once the command has returned (its output complete): ignored, the command's exit code.
+
+    Held out: a Ctrl-C during the second of interpreter shutdown after a sweep, when Python has
+    reset its handlers to the default action, killed the finished run (status -2, no line).
+    """
+    run = _python(
+        "import os, sys, time, planner._entry as e\n"
+        "sys.argv = ['planner', '--version']\n"
+        "try:\n"
+        "    code = e.main()\n"
+        "except SystemExit as exc:\n"
+        "    code = exc.code\n"
+        f"os.kill(os.getpid(), {int(signum)})\n"
+        "time.sleep(0.2)\n"
+        "sys.exit(code)\n"
+    )
+    assert run.returncode == 0 and run.stderr == "", run.stderr
+    assert run.stdout.startswith("planner ")
+
+
 def test_the_line_names_the_signal_unless_it_is_sigint():
     assert interrupted_line(signal.SIGINT) == "planner: interrupted"
     assert interrupted_line(signal.SIGTERM) == "planner: interrupted (SIGTERM)"
