@@ -101,6 +101,32 @@ def _try_lock(path: str, *, create: bool) -> tuple[int, bool] | None:
     return fd, True
 
 
+@contextlib.contextmanager
+def _directory_held(folder: str):
+    """Hold an exclusive ``flock`` on the folder itself (its directory descriptor), waiting for it.
+
+    Two runs that moved their sets into one folder at the same moment interleaved their renames:
+    a mixed set, and an OSError (a non-empty folder in the way) that left a staging folder (1 in
+    100 tries of two ``OutputSet`` commits started together). The lock is on the directory, so
+    the folder gains no file; where the file system has no locks, none is taken.
+    """
+    fd = None
+    if fcntl is not None:
+        with contextlib.suppress(OSError):
+            fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_CLOEXEC", 0))
+    try:
+        if fd is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            except OSError as exc:
+                if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOTSUP, errno.EINVAL):
+                    raise
+        yield
+    finally:
+        if fd is not None:
+            os.close(fd)
+
+
 def _owner_pid(path: str) -> int | None:
     """Return the pid written in the lock file ``path``, or None."""
     try:
@@ -279,15 +305,16 @@ class OutputSet:
         old = tempfile.mkdtemp(prefix=".planner-old-", dir=self.stage)
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD) if hasattr(signal, "pthread_sigmask") else None
         try:
-            for name in names:
-                if os.path.lexists(os.path.join(self.folder, name)):
-                    os.replace(os.path.join(self.folder, name), os.path.join(old, name))
-            written = []
-            for name in names:
-                src = os.path.join(self.stage, name)
-                if os.path.lexists(src):
-                    os.replace(src, os.path.join(self.folder, name))
-                    written.append(os.path.join(self.folder, name))
+            with _directory_held(self.folder):  # one set at a time moves into the folder
+                for name in names:
+                    if os.path.lexists(os.path.join(self.folder, name)):
+                        os.replace(os.path.join(self.folder, name), os.path.join(old, name))
+                written = []
+                for name in names:
+                    src = os.path.join(self.stage, name)
+                    if os.path.lexists(src):
+                        os.replace(src, os.path.join(self.folder, name))
+                        written.append(os.path.join(self.folder, name))
         finally:
             if mask is not None:
                 signal.pthread_sigmask(signal.SIG_SETMASK, mask)

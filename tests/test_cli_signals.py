@@ -185,6 +185,50 @@ def test_a_staging_folder_in_use_is_never_removed(tmp_path):
     mine.abort()
 
 
+HOLD_FOLDER = """
+import fcntl, os, sys
+fd = os.open(sys.argv[1], os.O_RDONLY)
+fcntl.flock(fd, fcntl.LOCK_EX)
+print("held", flush=True)
+sys.stdin.read()
+"""
+
+
+def test_a_set_waits_while_another_moves_into_the_same_folder(tmp_path):
+    """Two runs finishing together into one ``--out``: one set moves in at a time, never a mix.
+
+    Held out: two ``OutputSet`` commits started together interleaved their renames in 1 of 100
+    tries (a report of one run beside the plots of the other, and an OSError that left a staging
+    folder). A commit now holds the folder's own ``flock`` (no file is added): while another
+    process holds it, nothing of the new set appears; once it is released, the whole set does.
+    """
+    import threading
+
+    out = tmp_path / "out"
+    mine = _atomic.OutputSet(out)
+    for name in ("report.md", "plots/a.png"):
+        with open(mine.path(name), "w") as fh:
+            fh.write("new")
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD_FOLDER, str(out)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        commit = threading.Thread(target=mine.commit, args=(["report.md", "plots"],))
+        commit.start()
+        commit.join(timeout=0.5)
+        assert commit.is_alive() and not (out / "report.md").exists() and not (out / "plots").exists()
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=30)
+    commit.join(timeout=30)
+    assert not commit.is_alive()
+    assert sorted(os.listdir(out)) == ["plots", "report.md"] and os.listdir(out / "plots") == ["a.png"]
+
+
 def test_a_complete_run_replaces_the_whole_old_set(tmp_path, capsys):
     """The same layout, not interrupted: the old plot is gone, every new entry is there.
 
