@@ -229,6 +229,41 @@ def test_a_set_waits_while_another_moves_into_the_same_folder(tmp_path):
     assert sorted(os.listdir(out)) == ["plots", "report.md"] and os.listdir(out / "plots") == ["a.png"]
 
 
+STAGE_AND_ABORT = """
+import sys
+from planner._atomic import OutputSet
+failed = 0
+for _ in range(int(sys.argv[2])):
+    try:
+        stage = OutputSet(sys.argv[1])
+        open(stage.path("report.md"), "w").write("x")
+        stage.abort()
+    except OSError as exc:
+        failed += 1
+print(failed, flush=True)
+"""
+
+
+def test_runs_starting_together_in_one_folder_never_remove_each_others_staging(tmp_path):
+    """Four processes staging into one folder 150 times each: no staging is taken for stale.
+
+    Held out: 14 of 1,200 failed with an OSError: a run's cleaning found the other's new lock file
+    between its creation and its ``flock`` and removed the folder. The lock file is now named
+    only once locked.
+    """
+    out = tmp_path / "out"
+    out.mkdir()
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", STAGE_AND_ABORT, str(out), "150"], stdout=subprocess.PIPE, text=True
+        )
+        for _ in range(4)
+    ]
+    failed = [int(p.communicate(timeout=120)[0]) for p in procs]
+    assert failed == [0, 0, 0, 0]
+    assert os.listdir(out) == []
+
+
 def test_a_complete_run_replaces_the_whole_old_set(tmp_path, capsys):
     """The same layout, not interrupted: the old plot is gone, every new entry is there.
 
