@@ -606,7 +606,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="sweep a parameter (repeatable; every combination), e.g. vite.gamma=0.5,1,2",
     )
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_positive_int, help="local worker processes (default: every core)")
+    where.add_argument(
+        "--workers",
+        type=_positive_int,
+        help="local worker processes (default: every core; at most 4 per core)",
+    )
     where.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask scheduler at tcp://host:port")
     p.add_argument("--out", default="planner-sweep", help="output folder (default: planner-sweep)")
     p.add_argument(

@@ -234,6 +234,11 @@ def run(
     interruption (Ctrl-C, or SIGTERM / SIGHUP under the ``planner`` command) before it
     propagates; so a killed sweep loses the cases in flight and at most ``flush_seconds``
     of finished ones. Cases already in ``out`` are not computed again.
+
+    Refused before any target is drawn (InvalidInput): more than :data:`MAX_CASES` cases
+    (samples × parameter combinations × row groups), more than :data:`MAX_WORKERS_PER_CORE`
+    local workers per core, a seed outside [0, 2⁶³ − 1]. The local pool has at most one
+    process per case to compute.
     """
     from planner.sweep.store import Store, check_out, holding
 
