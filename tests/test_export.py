@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 
 import planner as pl
 from planner import export
+from planner.export.points import MAX_RATE, MIN_RATE
 from planner.polynomial import KnotStates, PiecewisePolynomial
 
 DATA = Path(__file__).parent / "data" / "mbm" / "panda"
@@ -357,6 +358,44 @@ def test_bad_arguments_are_refused(tmp_path, panda_retimed):
         export.write(traj, tmp_path / "m.txt")
     with pytest.raises(pl.InvalidInput, match="joint_names"):
         pl.Trajectory(traj.t, traj.q, joint_names=["a"] * 3)
+
+
+@pytest.fixture(scope="module")
+def short_motion():
+    """A 0.8 s minimum-jerk reach of HOAP-2 (8 knots)."""
+    hoap, q0 = pl.robots.hoap2(), np.radians([10.0, 15.0, 0.0, 30.0])
+    return pl.trajopt.min_jerk(hoap, q0, target=hoap.position(q0) + [0.01, 0.01, 0.0], duration=0.8, knots=8)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    rate=st.floats(allow_nan=True, allow_infinity=True)
+    | st.floats(min_value=0.0, max_value=1e-3)
+    | st.sampled_from([5e-324, 1e-300, 1e-12, 1e-6, 0.9e-6, 1.0, 1e6, 1e6 + 1, -0.0])
+    | st.integers(min_value=-(2**70), max_value=2**70)
+)
+def test_any_rate_gives_proven_points_on_the_duration_or_invalid_input(short_motion, rate):
+    """Every float or integer rate: InvalidInput naming the rate, or the uniform grid itself.
+
+    The grid (independent of the code): 0, the multiples of 10⁹/rate ns below the end, the end;
+    no NumPy warning on the way (5e-324 Hz gave "invalid value encountered in multiply").
+    """
+    import warnings
+
+    end = round(short_motion.duration * 1e9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        try:
+            chosen = export.points(short_motion, rate=rate)
+        except pl.InvalidInput as exc:
+            assert "rate [Hz]" in str(exc) or "cap" in str(exc), exc
+            return
+    period = 1e9 / float(rate)
+    grid = [round(k * period) for k in range(int(end // period) + 3) if round(k * period) <= end]
+    expected = grid if grid[-1] == end else [*grid, end]
+    assert MIN_RATE <= rate <= MAX_RATE
+    assert chosen.ns.tolist() == expected
+    assert np.all(np.isfinite(chosen.deviation)) and np.all(chosen.deviation >= 0)
 
 
 def test_a_failed_write_leaves_the_target_as_it_was(tmp_path, monkeypatch, armar_min_jerk):
