@@ -186,3 +186,21 @@ def test_a_folder_is_not_a_problem_file(tmp_path, capsys):
     ]
     with pytest.raises(pl.ProblemFileError, match="is a folder"):
         pl.problems.load(tmp_path)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device"])
+@pytest.mark.parametrize("command", ["run", "plan", "sweep"])
+def test_a_fifo_or_a_device_is_not_a_problem_file(tmp_path, capsys, kind, command):
+    """A FIFO (opening it would block for ever) or a link to /dev/zero: one line, never opened.
+
+    Held out: both were reported as "no such problem file", though they exist.
+    """
+    path = tmp_path / "p.toml"
+    if kind == "fifo":
+        os.mkfifo(path)
+    else:
+        path.symlink_to("/dev/zero")
+    assert cli.main([command, str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"planner: error: {path}: not a regular file (a device, a FIFO or a socket)"]
+    assert not (tmp_path / "out").exists()

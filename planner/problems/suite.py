@@ -83,6 +83,8 @@ def resolve(path_or_name) -> str:
             f"{text}: is a folder, not a problem file (give a .toml file or a shipped problem's name)",
             path=text,
         )
+    if os.path.exists(text):  # a device, a FIFO, a socket: never opened (a FIFO would block)
+        raise ProblemFileError(f"{text}: not a regular file (a device, a FIFO or a socket)", path=text)
     parts = Path(text).parts
     bare = len(parts) == 1 or (len(parts) == 2 and parts[0] == "problems")
     stem = parts[-1][:-5] if parts and parts[-1].endswith(".toml") else (parts[-1] if parts else "")
