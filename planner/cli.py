@@ -455,6 +455,11 @@ def _view(args, term) -> tuple[int, str]:
 
     traj = _load_trajectory(args.traj)
     arm = from_urdf(args.robot, tip=args.tip)
+    if args.scene is not None and os.path.exists(args.scene) and not os.path.isfile(args.scene):
+        # a FIFO would block the reader for ever; a folder or a device is no scene either
+        raise InvalidInput(
+            f"--scene {args.scene}: not a regular file (a folder, a device, a FIFO or a socket)"
+        )
     scene = None if args.scene is None else Scene.from_moveit(args.scene)
     page = view.write_html(
         traj, arm, args.html, scene=scene, urdf=args.robot, visual=args.visual, fps=args.fps

@@ -438,3 +438,13 @@ def test_cli_export_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     assert main(["export", str(tmp_path / "bad.csv"), str(tmp_path / "m.yaml")]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert not (tmp_path / "m.yaml").exists()
+
+
+def test_cli_export_into_a_folder_says_so(tmp_path, capsys, armar_min_jerk):
+    """OUT a folder (held out: "unknown export file type ''"): one line that says it is a folder."""
+    from planner.cli import main
+
+    armar_min_jerk.save(tmp_path / "t.npz")
+    assert main(["export", str(tmp_path / "t.npz"), str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and f"{tmp_path}: is a folder; give the export file" in err[0], err

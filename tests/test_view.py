@@ -12,6 +12,7 @@ import base64
 import gzip
 import html
 import json
+import os
 import re
 from html.parser import HTMLParser
 from pathlib import Path
@@ -202,4 +203,13 @@ def test_cli_view_writes_the_page(tmp_path, capsys, panda):
     assert (tmp_path / "v.html").read_text(encoding="utf-8").startswith("<!DOCTYPE html>")
     assert main([*argv, "--tip", "nowhere", "--html", str(tmp_path / "w.html")]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert not (tmp_path / "w.html").exists()
+    fifo = tmp_path / "scene.yaml"  # held out: the scene reader blocked on it for ever
+    os.mkfifo(fifo)
+    for scene in (fifo, tmp_path):
+        assert main([*argv, "--scene", str(scene), "--html", str(tmp_path / "w.html")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [
+            f"planner: error: --scene {scene}: not a regular file (a folder, a device, a FIFO or a socket)"
+        ]
     assert not (tmp_path / "w.html").exists()

@@ -178,6 +178,8 @@ def write(traj: Trajectory, path, *, joint_names=None, rate=None, tol=DEFAULT_TO
     """
     path = as_path(path, "path")
     ext = os.path.splitext(path)[1].lower()
+    if os.path.isdir(path):
+        raise InvalidInput(f"{path}: is a folder; give the export file (ending {', '.join(FORMATS)})")
     if ext not in FORMATS:
         raise InvalidInput(f"unknown export file type {ext!r}: use one of {', '.join(FORMATS)}")
     names = _names(traj, joint_names)
