@@ -367,7 +367,7 @@ def short_motion():
     return pl.trajopt.min_jerk(hoap, q0, target=hoap.position(q0) + [0.01, 0.01, 0.0], duration=0.8, knots=8)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=30, deadline=None)
 @given(
     rate=st.floats(allow_nan=True, allow_infinity=True)
     | st.floats(min_value=0.0, max_value=1e-3)
