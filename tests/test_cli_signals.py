@@ -185,6 +185,85 @@ def test_a_staging_folder_in_use_is_never_removed(tmp_path):
     mine.abort()
 
 
+HOLD_FOLDER = """
+import fcntl, os, sys
+fd = os.open(sys.argv[1], os.O_RDONLY)
+fcntl.flock(fd, fcntl.LOCK_EX)
+print("held", flush=True)
+sys.stdin.read()
+"""
+
+
+def test_a_set_waits_while_another_moves_into_the_same_folder(tmp_path):
+    """Two runs finishing together into one ``--out``: one set moves in at a time, never a mix.
+
+    Held out: two ``OutputSet`` commits started together interleaved their renames in 1 of 100
+    tries (a report of one run beside the plots of the other, and an OSError that left a staging
+    folder). A commit now holds the folder's own ``flock`` (no file is added): while another
+    process holds it, nothing of the new set appears; once it is released, the whole set does.
+    """
+    import threading
+
+    out = tmp_path / "out"
+    mine = _atomic.OutputSet(out)
+    for name in ("report.md", "plots/a.png"):
+        with open(mine.path(name), "w") as fh:
+            fh.write("new")
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD_FOLDER, str(out)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        commit = threading.Thread(target=mine.commit, args=(["report.md", "plots"],))
+        commit.start()
+        commit.join(timeout=0.5)
+        assert commit.is_alive() and not (out / "report.md").exists() and not (out / "plots").exists()
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=30)
+    commit.join(timeout=30)
+    assert not commit.is_alive()
+    assert sorted(os.listdir(out)) == ["plots", "report.md"] and os.listdir(out / "plots") == ["a.png"]
+
+
+STAGE_AND_ABORT = """
+import sys
+from planner._atomic import OutputSet
+failed = 0
+for _ in range(int(sys.argv[2])):
+    try:
+        stage = OutputSet(sys.argv[1])
+        open(stage.path("report.md"), "w").write("x")
+        stage.abort()
+    except OSError as exc:
+        failed += 1
+print(failed, flush=True)
+"""
+
+
+def test_runs_starting_together_in_one_folder_never_remove_each_others_staging(tmp_path):
+    """Four processes staging into one folder 150 times each: no staging is taken for stale.
+
+    Held out: 14 of 1,200 failed with an OSError: a run's cleaning found the other's new lock file
+    between its creation and its ``flock`` and removed the folder. The lock file is now named
+    only once locked.
+    """
+    out = tmp_path / "out"
+    out.mkdir()
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", STAGE_AND_ABORT, str(out), "150"], stdout=subprocess.PIPE, text=True
+        )
+        for _ in range(4)
+    ]
+    failed = [int(p.communicate(timeout=120)[0]) for p in procs]
+    assert failed == [0, 0, 0, 0]
+    assert os.listdir(out) == []
+
+
 def test_a_complete_run_replaces_the_whole_old_set(tmp_path, capsys):
     """The same layout, not interrupted: the old plot is gone, every new entry is there.
 

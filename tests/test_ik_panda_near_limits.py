@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import dense_min, derandomized, robot_urdf
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 import planner as pl
@@ -354,10 +354,19 @@ def test_nearest_at_the_continua_on_the_rounded_text_many(pybullet_ik, case):
 # both continua at once (q2 = 0, q4 = −1e-6), q_ref off q by 0.01 in some joints (found by the
 # strategy): nearest's distance to q_ref was 0.014141459 against the numeric solve's
 # 0.014141293 (the descent stopped at a pose error of 5e-13, the numeric solve at 1e-12), and
-# 0.017366 against q's 0.017321 (the descent left q1 + q3 split 1.8e-3 apart)
+# 0.017366 against q's 0.017321 (the descent left q1 + q3 split 1.8e-3 apart); q4 = −1.7e-7
+# with 0.3 rad of noise (a seeded sample, not the strategy): the closed form's feasible q7 there
+# is a window 1e-7 wide inside one scan cell and the aligned starts' polishes stall at q4 = 0,
+# its limit: nearest answered 1.2317 against q's 0.5914 (now the search in the aligned window)
 BOTH_CONTINUA = {
     "q5_q7_off": ([0.0, 0.0, 0.0, -1e-6, -1.44865, 1.8675, 0.0], [0, 0, 0, 0, 0.01, 0, 0.01]),
     "q2_q5_q7_off": ([0.0, 0.0, 0.0, -1e-6, -1.44865, 1.8675, 0.0], [0, 0.01, 0, 0, 0.01, 0, 0.01]),
+    "window_of_1e-7": (
+        [-0.5958688646591277, 0.0, 0.13880142837684684, -1.6928718516780438e-07, 2.136434385223247,
+         0.7159269380964233, -0.3229836055499429],
+        [-0.29768809516, 0.23710004094, -0.19339624243, -0.05282965412, 0.21827249445, -0.2954561201,
+         0.17261380461],
+    ),
 }  # fmt: skip
 
 
@@ -391,6 +400,34 @@ def test_nearest_at_both_continua_on_the_rounded_text(pybullet_ik, case):
     q = ik.lower + u * (ik.upper - ik.lower)
     q[1], q[3] = q2, q4
     check_continuum(ik, q, np.clip(q + noise, ik.lower, ik.upper))
+
+
+@settings(FAST, max_examples=60)
+@given(case=both_continua_seeds())
+@example(
+    case=(
+        np.array([0.8869797011693914, 0.19557783566702502, 0.3396394269430179, 0.39096484636660717,
+                  0.415761134639971, 0.5229499385914824, 0.7885898115955893]),
+        -9.694345849078172e-07, -3.401594606056007e-08, np.zeros(7),
+    )
+)  # fmt: skip
+def test_aligned_window_holds_the_seeds_q7(pybullet_ik, case):
+    """Both continua at once: q's own q7 lies in the aligned window of fk(q), well inside.
+
+    The window (``ContinuumRefiner.aligned_window``) is where nearest also runs the closed-form
+    search; the seed q is a solution there, so its q7 must be in it (within the middle half:
+    the window's width is no knife-edge). The example (a seeded sample) was 1.45 half-widths
+    out of the window as first written (q7* ± (4 g / |a7| + 1e-6)): q2 = −9.7e-7 moves the
+    wrist centre off W* by more than the gap says.
+    """
+    ik = pybullet_ik
+    u, q2, q4, _ = case
+    q = ik.lower + u * (ik.upper - ik.lower)
+    q[1], q[3] = q2, q4
+    window = ik._refiner.aligned_window(ik.arm.fk(q))
+    assert window is not None, q.tolist()
+    lo, hi = window
+    assert abs(q[6] - 0.5 * (lo + hi)) <= 0.25 * (hi - lo), (q.tolist(), window)
 
 
 @pytest.mark.slow
