@@ -108,6 +108,7 @@ __all__ = [
     "check_count",
     "check_size",
     "check_samples",
+    "file_problem",
     "check_flag",
     "check_choice",
     "check_instance",
@@ -355,6 +356,23 @@ def as_path(value, name: str = "path") -> str:
     if not isinstance(path, str) or not 0 < len(path) <= MAX_PATH_LENGTH or "\0" in path:
         _fail(name, expected, path)
     return path
+
+
+def file_problem(path: str, what: str) -> str | None:
+    """Say why ``path`` cannot be read as a ``what`` file, or None when it is a regular file.
+
+    Decided by ``stat`` alone, so a FIFO (which would block ``open``) or a device (which would
+    read without end, e.g. a link to ``/dev/zero``) is never opened: "WHAT file not found: PATH",
+    "PATH: is a folder, not a WHAT file" or "PATH: not a regular file (a device, a FIFO or a
+    socket)". Symbolic links are followed.
+    """
+    if os.path.isfile(path):
+        return None
+    if os.path.isdir(path):
+        return f"{path}: is a folder, not a {what} file"
+    if os.path.exists(path):
+        return f"{path}: not a regular file (a device, a FIFO or a socket)"
+    return f"{what} file not found: {path}"
 
 
 def _size_of(value) -> int | None:

@@ -35,6 +35,7 @@ import hashlib
 import importlib.machinery
 import os
 import shutil
+import signal
 import stat
 import subprocess
 import warnings
@@ -180,12 +181,7 @@ def compile_library(source: str, name: str, *, flags: str, salt: str = "") -> st
         if _trusted(library):
             return library
         with atomic_path(library, suffix=".so") as tmp:
-            subprocess.run(
-                [compiler, *flags.split(), source, "-o", tmp, "-lm"],
-                check=True,
-                capture_output=True,
-                timeout=600,
-            )
+            _run_compiler([compiler, *flags.split(), source, "-o", tmp, "-lm"], timeout=600)
             record = file_digest(tmp)
         os.chmod(library, 0o700)  # owner-only, whatever the umask
         with atomic_path(library + ".sha256") as tmp_record:
@@ -195,6 +191,30 @@ def compile_library(source: str, name: str, *, flags: str, salt: str = "") -> st
         return library if _trusted(library) else None
     except (OSError, subprocess.SubprocessError):
         return None
+
+
+def _run_compiler(argv: list[str], *, timeout: float) -> None:
+    """Run the compiler ``argv`` in a process group of its own, its output captured.
+
+    A compiler driver starts its passes (``cc1``, ``as``, ``ld``) as children; killing the
+    driver alone, as :func:`subprocess.run` does on a timeout or Ctrl-C, leaves them running
+    after the command has ended. So whatever ends the wait early (a timeout, KeyboardInterrupt
+    from SIGINT, SIGTERM or SIGHUP) kills the whole group before it is passed on. Raises
+    :class:`subprocess.CalledProcessError` when the compiler fails and
+    :class:`subprocess.TimeoutExpired` after ``timeout`` [s].
+    """
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        proc.communicate(timeout=timeout)
+    except BaseException:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass  # the group has already ended
+        proc.communicate()
+        raise
+    if proc.returncode != 0:
+        raise subprocess.CalledProcessError(proc.returncode, argv)
 
 
 def packaged_library(source: str, name: str) -> str | None:

@@ -28,6 +28,7 @@ from planner._checks import (
     as_times,
     check_instance,
     check_number,
+    file_problem,
 )
 from planner.errors import InvalidInput, PlannerError
 from planner.polynomial import KnotStates, PiecewisePolynomial
@@ -349,10 +350,8 @@ class Trajectory:
         ext = os.path.splitext(path)[1].lower()
         if ext not in (".npz", ".csv"):
             raise InvalidInput(f"unknown trajectory file type {ext!r}: use .npz or .csv")
-        if os.path.isdir(path):
-            raise InvalidInput(f"{path} is a folder, not a trajectory file")
-        if not os.path.isfile(path):
-            raise InvalidInput(f"trajectory file not found: {path}")
+        if (why := file_problem(path, "trajectory")) is not None:
+            raise InvalidInput(why)
         try:
             size = os.path.getsize(path)
             if size > MAX_FILE_BYTES:

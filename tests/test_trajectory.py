@@ -225,7 +225,7 @@ def test_bad_paths_are_invalid_input_with_the_path(tmp_path, ext):
     folder = tmp_path / f"folder{ext}"
     with pytest.raises(pl.InvalidInput, match=f"cannot write the trajectory file {folder}: is a folder"):
         traj.save(folder)
-    with pytest.raises(pl.InvalidInput, match=f"{folder} is a folder, not a trajectory file"):
+    with pytest.raises(pl.InvalidInput, match=f"{folder}: is a folder, not a trajectory file"):
         pl.Trajectory.load(folder)
     under_a_file = tmp_path / "file" / f"x{ext}"
     with pytest.raises(pl.InvalidInput, match=f"cannot write the trajectory file {under_a_file}: "):

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner._checks import MAX_LENGTH, as_path, show
+from planner._checks import MAX_LENGTH, as_path, file_problem, show
 from planner._silence import silenced
 from planner.collision.bodies import ArmGeometry, Body
 from planner.collision.shapes import MAX_MESH_FACES, MAX_MESH_VERTICES, Shape
@@ -89,8 +89,8 @@ def read_xml(path: str, what: str) -> ET.Element:
     Refuses a missing file, one larger than :data:`MAX_XML_BYTES`, and any DOCTYPE or ENTITY
     declaration (InvalidInput naming ``what`` and the file).
     """
-    if not os.path.isfile(path):
-        raise InvalidInput(f"{what} file not found: {path}")
+    if (why := file_problem(path, what)) is not None:
+        raise InvalidInput(why)
     if os.path.getsize(path) > MAX_XML_BYTES:
         raise InvalidInput(f"{what} {path}: larger than {MAX_XML_BYTES} bytes")
     with open(path, "rb") as fh:
@@ -177,8 +177,8 @@ def read_mesh(path, *, scale=(1.0, 1.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
     s = np.asarray(scale, dtype=float).reshape(-1)
     if s.shape != (3,) or not np.all(np.isfinite(s)) or np.any(s == 0.0) or np.max(np.abs(s)) > 1e6:
         raise InvalidInput(f"mesh {path}: scale must be 3 finite non-zero numbers, got {show(scale)}")
-    if not os.path.isfile(path):
-        raise InvalidInput(f"mesh file not found: {path}")
+    if (why := file_problem(path, "mesh")) is not None:
+        raise InvalidInput(why)
     if os.path.getsize(path) > MAX_MESH_BYTES:
         raise InvalidInput(f"mesh {path}: larger than {MAX_MESH_BYTES} bytes")
     if path.lower().endswith(".obj"):
@@ -358,8 +358,8 @@ def resolve_mesh_path(filename: str, urdf: str) -> str:
         )
     path = filename[len("file://") :] if filename.startswith("file://") else filename
     path = path if os.path.isabs(path) else os.path.join(folder, path)
-    if not os.path.isfile(path):
-        raise InvalidInput(f"{urdf}: mesh file {filename!r} not found ({path})")
+    if (why := file_problem(path, "mesh")) is not None:
+        raise InvalidInput(f"{urdf}: mesh {filename!r}: {why}")
     return path
 
 

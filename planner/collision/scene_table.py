@@ -34,7 +34,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planner._checks import MAX_LENGTH, MAX_PATH_LENGTH, MIN_LENGTH, as_label, check_number, check_positive
+from planner._checks import (
+    MAX_LENGTH,
+    MAX_PATH_LENGTH,
+    MIN_LENGTH,
+    as_label,
+    check_number,
+    check_positive,
+    file_problem,
+)
 from planner.collision.geometry import read_mesh
 from planner.collision.quaternion import rotation
 from planner.collision.scene import MAX_ALLOWED_PAIRS, MAX_OBJECTS, Scene, SceneObject
@@ -99,9 +107,9 @@ def _pose(t: _Table) -> np.ndarray:
 def _mesh_file(t: _Table, key: str, file: str, base: str | None) -> str:
     """Return the path of the mesh ``file`` (relative to ``base``'s folder), which must exist."""
     full = file if os.path.isabs(file) or base is None else os.path.join(os.path.dirname(base), file)
-    if not os.path.isfile(full):
+    if (why := file_problem(full, "mesh")) is not None:
         where = "paths are relative to the problem file" if base is not None else "no problem file given"
-        t.fail(key, "", reason=f"mesh file not found: {full} ({where})")
+        t.fail(key, "", reason=f"{why} ({where})")
     return full
 
 
@@ -188,8 +196,8 @@ def read_table(data, *, path=None) -> Scene:
         full = (
             moveit if os.path.isabs(moveit) or base is None else os.path.join(os.path.dirname(base), moveit)
         )
-        if not os.path.isfile(full):
-            t.fail(t.dotted("moveit"), "", reason=f"MoveIt scene file not found: {full}")
+        if (why := file_problem(full, "MoveIt scene")) is not None:
+            t.fail(t.dotted("moveit"), "", reason=why)
         scene = Scene.from_moveit(full, base_frames=tuple(frames))
         objects.extend(scene.objects)
         owner.update({o.name: f"an object of {moveit}" for o in scene.objects})

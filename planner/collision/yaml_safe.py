@@ -41,7 +41,7 @@ from typing import NoReturn
 
 import yaml
 
-from planner._checks import as_path, show
+from planner._checks import as_path, file_problem, show
 from planner.errors import ProblemFileError
 
 __all__ = ["read_yaml", "key_text", "MAX_YAML_BYTES", "MAX_YAML_NODES", "MAX_YAML_DEPTH", "MAX_YAML_ITEMS"]
@@ -233,7 +233,13 @@ class _Builder:
 
 
 def _read_text(path: str, max_bytes: int) -> str:
-    """Return the UTF-8 text of ``path``, refused beyond ``max_bytes`` before it is read."""
+    """Return the UTF-8 text of ``path``, refused beyond ``max_bytes`` before it is read.
+
+    Only a regular file is opened (:func:`planner._checks.file_problem`: a FIFO would block);
+    a missing one is the ``open`` error's line.
+    """
+    if os.path.exists(path) and (why := file_problem(path, "scene")) is not None:
+        raise ProblemFileError(why, path=path)
     try:
         with open(path, "rb") as f:
             size = os.fstat(f.fileno()).st_size

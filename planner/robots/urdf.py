@@ -22,7 +22,7 @@ import os
 import numpy as np
 import pinocchio as pin
 
-from planner._checks import MAX_MAGNITUDE, as_label, as_path, as_vector
+from planner._checks import MAX_MAGNITUDE, as_label, as_path, as_vector, file_problem
 from planner._silence import silenced
 from planner.collision.geometry import GeometrySource
 from planner.errors import InvalidInput
@@ -150,8 +150,8 @@ def from_urdf(path, *, tip: str, srdf=None, spheres=None, continuous_range=CONTI
     lo, hi = _check_range(continuous_range)
     path = as_path(path, "path")
     tip = as_label(tip, "tip")
-    if not os.path.isfile(path):
-        raise InvalidInput(f"URDF file not found: {path}")
+    if (why := file_problem(path, "URDF")) is not None:
+        raise InvalidInput(why)
     if os.path.getsize(path) > MAX_URDF_BYTES:
         raise InvalidInput(f"{path}: larger than {MAX_URDF_BYTES} bytes: not a robot description")
     try:
