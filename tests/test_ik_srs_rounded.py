@@ -364,3 +364,40 @@ def test_stretched_and_aligned_nearest_is_global_known_miss(rounded):
         member[k] = s - member[i]
     assert in_limits(arm, member) and pose_error(arm, member, T) <= 1e-14  # a solution: both pairs aligned
     assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(member - q_ref) + slack(arm, qn, T) + 1e-9
+
+
+# found by cor6's NearIK family runs: the elbow stretched to 1e-8 with only the wrist triple
+# aligned (θ6 = 0, θ2 ≠ 0; axes 3, 5, 7 on one line), θ1 and θ5 on their upper limits (9
+# decimals) or θ7 on it (10): nearest answered 3.53 and 0.537 from q_ref where q is 0.525 and
+# 0.521. The corner search (srs/corner.py) runs only where both triples are near aligned.
+STRETCHED_WRIST_ALIGNED = {
+    "9_decimals": (
+        9,
+        [2.967059728, 0.40159038534606983, -0.8302135941005466, 1e-08, 2.967059728, 0.0, -2.5018942978851637],
+        [2.7496482557885553, 0.34939315165727564, -0.5915194716866199, 0.00939860617174672,
+         2.6880610781438254, -0.12239302841798969, -2.776910526981931],
+    ),
+    "10_decimals": (
+        10,
+        [2.3023503459510652, -1.0011432920499619, -2.212518044174822, -1e-08, -0.08903088691499939, -0.0,
+         3.054326191],
+        [2.0493865765160395, -1.210361807148601, -2.332527784705043, 0.26438798491778726,
+         -0.3505890995454902, 0.09046112237076129, 2.997327108330926],
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.xfail(
+    strict=True, reason="open: stretched elbow with one triple aligned is not searched as a family"
+)
+@pytest.mark.parametrize("name", sorted(STRETCHED_WRIST_ALIGNED))
+def test_stretched_wrist_aligned_known_miss(rounded, name):
+    """nearest(fk(q), q_ref) is no farther from q_ref than q (q clipped into the rounded limits)."""
+    digits, q, q_ref = STRETCHED_WRIST_ALIGNED[name]
+    arm, ik = rounded(digits)
+    q = np.clip(np.array(q), arm.lower, arm.upper)
+    q_ref = np.array(q_ref)
+    T = arm.fk(q)
+    qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
