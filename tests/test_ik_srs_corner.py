@@ -15,32 +15,13 @@ import pytest
 from conftest import derandomized
 from hypothesis import given
 from hypothesis import strategies as st
-from test_ik_srs_family import _family_optimum
-from test_ik_srs_rounded import iiwa_urdf, in_limits, pose_error, slack
+from test_ik_srs_family import (
+    _family_optimum,
+    arms,  # noqa: F401 (the fixture: nominal or rounded iiwa 14)
+)
+from test_ik_srs_rounded import in_limits, pose_error, slack
 
-import planner as pl
-from planner.ik.srs import SrsIK, corner
-
-_ARMS: dict = {}
-
-
-@pytest.fixture(scope="module")
-def arms(tmp_path_factory):
-    """arms(digits) → (arm, SrsIK): the nominal iiwa 14 (None) or pybullet's URDF at that rounding."""
-    folder = tmp_path_factory.mktemp("corner_urdfs")
-
-    def make(digits):
-        if digits not in _ARMS:
-            if digits is None:
-                arm = pl.robots.iiwa14()
-            else:
-                path = folder / f"iiwa_{digits}.urdf"
-                path.write_text(iiwa_urdf(digits))
-                arm = pl.robots.from_urdf(str(path), tip="tool0")
-            _ARMS[digits] = (arm, SrsIK(arm))
-        return _ARMS[digits]
-
-    return make
+from planner.ik.srs import corner
 
 
 @st.composite
@@ -58,18 +39,18 @@ def corner_cases(draw):
     return digits, u, (small(True), small(False), small(True)), ref
 
 
-def _case(arms, case):
+def _case(make, case):
     digits, u, small, ref = case
-    arm, ik = arms(digits)
+    arm, ik = make(digits)
     q = arm.lower + np.array(u) * (arm.upper - arm.lower)
     q[[1, 3, 5]] = small
     q_ref = arm.lower + np.array(ref) * (arm.upper - arm.lower)
     return arm, ik, q, arm.fk(q), q_ref
 
 
-def _check(arms, case):
+def _check(make, case):
     """Check that nearest is verified and no farther than q or an exact pair-family member (+ slack)."""
-    arm, ik, q, T, q_ref = _case(arms, case)
+    arm, ik, q, T, q_ref = _case(make, case)
     qn = ik.nearest(T, q_ref)
     assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
     dn = float(np.linalg.norm(qn - q_ref))
@@ -84,7 +65,7 @@ def _check(arms, case):
 
 @derandomized(3)
 @given(corner_cases())
-def test_corner_nearest_is_no_farther_than_the_known_solutions(arms, case):
+def test_corner_nearest_is_no_farther_than_the_known_solutions(arms, case):  # noqa: F811 (the fixture)
     """The family of issue 18 at the corner: no farther than q and the exact pair members."""
     _check(arms, case)
 
@@ -92,14 +73,14 @@ def test_corner_nearest_is_no_farther_than_the_known_solutions(arms, case):
 @pytest.mark.slow
 @derandomized(200)
 @given(corner_cases())
-def test_corner_nearest_is_no_farther_than_the_known_solutions_200(arms, case):
+def test_corner_nearest_is_no_farther_than_the_known_solutions_200(arms, case):  # noqa: F811 (the fixture)
     """The same over 200 examples."""
     _check(arms, case)
 
 
 @derandomized(6)
 @given(corner_cases(), st.floats(-math.pi, math.pi))
-def test_corner_rows_reproduce_the_pose(arms, case, s):
+def test_corner_rows_reproduce_the_pose(arms, case, s):  # noqa: F811 (the fixture)
     """Every row of the shoulder-sum closed form at the pose's θ4 is a solution by the arm's FK.
 
     Signed rows (|ε| > FREE_EPS) to 1e-12 (+ 100 × the misfit of a rounded arm); free-pair rows
