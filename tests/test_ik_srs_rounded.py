@@ -369,7 +369,9 @@ def test_stretched_and_aligned_nearest_is_global_known_miss(rounded):
 # found by cor6's NearIK family runs: the elbow stretched to 1e-8 with only the wrist triple
 # aligned (θ6 = 0, θ2 ≠ 0; axes 3, 5, 7 on one line), θ1 and θ5 on their upper limits (9
 # decimals) or θ7 on it (10): nearest answered 3.53 and 0.537 from q_ref where q is 0.525 and
-# 0.521. The corner search (srs/corner.py) runs only where both triples are near aligned.
+# 0.521. The corner search (srs/corner.py) now takes the free wrist pair's member where ε' is
+# only the misfit (7e-10, 2.5e-11 > FREE_EPS) and scans θ4 across the stretched band (θ1 on its
+# limit: the near solutions exist only at θ4 ≠ the closed form's).
 STRETCHED_WRIST_ALIGNED = {
     "9_decimals": (
         9,
@@ -387,11 +389,8 @@ STRETCHED_WRIST_ALIGNED = {
 }  # fmt: skip
 
 
-@pytest.mark.xfail(
-    strict=True, reason="open: stretched elbow with one triple aligned is not searched as a family"
-)
 @pytest.mark.parametrize("name", sorted(STRETCHED_WRIST_ALIGNED))
-def test_stretched_wrist_aligned_known_miss(rounded, name):
+def test_stretched_wrist_aligned(rounded, name):
     """nearest(fk(q), q_ref) is no farther from q_ref than q (q clipped into the rounded limits)."""
     digits, q, q_ref = STRETCHED_WRIST_ALIGNED[name]
     arm, ik = rounded(digits)

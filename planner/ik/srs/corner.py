@@ -37,9 +37,22 @@ import numpy as np
 
 from planner.ik.srs.arm_angle import rotation
 
-__all__ = ["FREE_EPS", "GRID", "MODES", "Corner", "configurations", "nearest", "refine"]
+__all__ = [
+    "FREE_EPS",
+    "GRID",
+    "MODES",
+    "SEED_EPS",
+    "Corner",
+    "configurations",
+    "nearest",
+    "refine",
+    "sampled",
+]
 
 FREE_EPS = 1e-11  # rad: |ε| at or below this: the pair's outer angles are free along their sum
+#: rad: |ε| at or below this: the free pair's member is also a row when asked (``seed_eps``), a
+#: solution to within 2|ε| only (a seed the caller settles on the arm's FK)
+SEED_EPS = 1e-6
 GRID = 256  # samples of s over the circle
 _ZOOM = 16  # samples per bracket and zoom step
 _ZOOMS = 12  # zoom steps (the bracket shrinks 8× each)
@@ -135,13 +148,20 @@ def _wrapped(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, r: np.ndarray) -> np
     return best
 
 
-def configurations(corner: Corner, T, theta4, s, lower, upper, ref, w) -> np.ndarray:
+def configurations(
+    corner: Corner, T, theta4, s, lower, upper, ref, w, *, seed_eps: float = FREE_EPS
+) -> np.ndarray:
     """Return the rows (P, 9, 7) at shoulder sums s (P,) for the nine sign modes (:data:`MODES`).
 
     Mode (g2, g6): g = ±1 the sign of ε (θ_i + π for −1; NaN where |ε| ≤ :data:`FREE_EPS`,
     where the free pair is at least as near), 0 the free pair (its member nearest ref; NaN
-    where |ε| > FREE_EPS). Every angle at its 2π shift within the limits nearest ref (out of
-    the limits where none is within). θ4 [rad] a float or (P,), one per s.
+    where |ε| > ``seed_eps`` ≥ FREE_EPS). Every angle at its 2π shift within the limits
+    nearest ref (out of the limits where none is within). θ4 [rad] a float or (P,), one per s.
+
+    With ``seed_eps`` above FREE_EPS (e.g. :data:`SEED_EPS`: a triple aligned only to a rounded
+    arm's misfit, |ε| ~ 1e-10, where ε n points anywhere and the signed modes put θ_i
+    anywhere) the free rows with FREE_EPS < |ε| ≤ seed_eps reproduce the pose to 2|ε| only:
+    seeds for a Newton polish on the arm's FK.
     """
     s = np.atleast_1d(np.asarray(s, dtype=float))
     c = corner.parts(T, theta4, s)
@@ -151,7 +171,7 @@ def configurations(corner: Corner, T, theta4, s, lower, upper, ref, w) -> np.nda
         eps, ni, ss = (c["eps_w"], c["ni_w"], c["s_w"]) if t else (c["eps"], c["ni"], c["s"])
         sg, mu = corner.triples[t][4], corner.mu[t]
         aligned = eps <= FREE_EPS
-        free = np.where(aligned, _members(lower, upper, ref, w, i, k, sg, ss), np.nan)
+        free = np.where(eps <= max(seed_eps, FREE_EPS), _members(lower, upper, ref, w, i, k, sg, ss), np.nan)
         xi = np.stack([np.where(aligned, np.nan, ni), np.where(aligned, np.nan, ni + math.pi), free], 1)
         mid = mu + np.stack([eps, -eps, eps], 1)
         halves.append(np.stack([xi, mid, sg * (ss[:, None] - xi)], -1))  # (P, 3, 3)
@@ -189,7 +209,18 @@ def _scores(Q, lower, upper, ref, w, tol: float) -> np.ndarray:
 
 
 def nearest(
-    corner: Corner, T, theta4: float, lower, upper, ref, w, *, tol: float, band: float, zeros=None
+    corner: Corner,
+    T,
+    theta4: float,
+    lower,
+    upper,
+    ref,
+    w,
+    *,
+    tol: float,
+    band: float,
+    zeros=None,
+    seed_eps: float = FREE_EPS,
 ) -> list[np.ndarray]:
     """Return the local minima (k, 7) of Σ w_j (θ_j − r_j)² over s and the nine modes, nearest first.
 
@@ -202,6 +233,7 @@ def nearest(
     Where the pose fixes θ4 only to ``band`` (the stretched elbow), a triple's axes can be
     aligned exactly at some θ4 within it (:func:`_zero_of`): those rows are candidates too,
     and their θ4 are appended to the list ``zeros`` (when given) for the caller to scan.
+    ``seed_eps``: the free rows' threshold of :func:`configurations` (its seeds included).
     """
     h = _TWO_PI / GRID
     s = -math.pi + h * np.arange(GRID)
@@ -217,12 +249,12 @@ def nearest(
         if zero is not None:  # and its mirror: the elbow bent the other way, s turned by π
             mirror = _zero_of(corner, T, -zero[0], zero[1] + math.pi, key, band, centre=-theta4)
             for th, s_z in (zero, mirror) if mirror is not None else (zero,):
-                found += list(configurations(corner, T, th, s_z, lower, upper, ref, w)[0])
+                found += list(configurations(corner, T, th, s_z, lower, upper, ref, w, seed_eps=seed_eps)[0])
                 if zeros is not None:
                     zeros.append(th)
     s = np.sort(np.concatenate([s, np.remainder(np.array(extra) + math.pi, _TWO_PI) - math.pi]))
     s = s[np.concatenate([[True], np.diff(s) > 0.0])]
-    Q = configurations(corner, T, theta4, s, lower, upper, ref, w)
+    Q = configurations(corner, T, theta4, s, lower, upper, ref, w, seed_eps=seed_eps)
     D = _scores(Q, lower, upper, ref, w, tol)  # (P, 9)
     left, right = np.roll(D, 1, axis=0), np.roll(D, -1, axis=0)
     ext = np.concatenate([s[-1:] - _TWO_PI, s, s[:1] + _TWO_PI])
@@ -235,7 +267,7 @@ def nearest(
         if not lo.size:
             break
         grid = lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, _ZOOM)[None]
-        Qz = configurations(corner, T, theta4, grid.ravel(), lower, upper, ref, w)
+        Qz = configurations(corner, T, theta4, grid.ravel(), lower, upper, ref, w, seed_eps=seed_eps)
         Qz = Qz.reshape(lo.size, _ZOOM, len(MODES), 7)[np.arange(lo.size), :, mode]  # (K, Z, 7)
         Dz = _scores(Qz, lower, upper, ref, w, tol)
         best = np.argmin(Dz, axis=1)
@@ -252,14 +284,36 @@ def nearest(
     return list(F[np.argsort(d[np.isfinite(d)])])
 
 
-def refine(corner: Corner, T, rows, lower, upper, ref, w, *, tol: float, band: float) -> list[np.ndarray]:
+def sampled(
+    corner: Corner, T, thetas, lower, upper, ref, w, *, tol: float, seed_eps: float = FREE_EPS
+) -> np.ndarray:
+    """Return the rows (k, 7) within the limits ± tol on the grid of :data:`GRID` s at each elbow θ4 [rad].
+
+    ``thetas`` (m,) elbow angles; every row of :func:`configurations` (all nine modes, free
+    rows to ``seed_eps``) at s = −π + 2π j / GRID, clipped into the limits, nearest ref
+    first: the coarse scan whose nearest rows :func:`refine` zooms into.
+    """
+    thetas = np.atleast_1d(np.asarray(thetas, dtype=float))
+    s = -math.pi + (_TWO_PI / GRID) * np.arange(GRID)
+    Q = configurations(
+        corner, T, np.repeat(thetas, GRID), np.tile(s, thetas.size), lower, upper, ref, w, seed_eps=seed_eps
+    ).reshape(-1, 7)
+    d = _scores(Q, lower, upper, ref, w, tol)
+    keep = np.isfinite(d)
+    return np.clip(Q[keep][np.argsort(d[keep])], lower, upper)
+
+
+def refine(
+    corner: Corner, T, rows, lower, upper, ref, w, *, tol: float, band: float, seed_eps: float = FREE_EPS
+) -> list[np.ndarray]:
     """Return rows (k, 7) zoomed from each of ``rows`` (k, 7) over (θ4, s) jointly, all nine modes.
 
     Where the pose fixes θ4 only to ``band``, the distance over the solutions can change fast
     with θ4 within it (both triples near aligned: which pairs sweep together depends on it).
     From each row (θ4 = q4, s = q1 + σ q3): :data:`_ZOOMS` steps of a 9 × 9 grid over
     θ4 ± min(band, max(|θ4|, 1e-12)) / 8 and s ± 2π / GRID, each step around the nearest point
-    so far (never moving θ4 beyond band of the row's), the bracket shrinking 4×.
+    so far (never moving θ4 beyond band of the row's), the bracket shrinking 4×. ``seed_eps``
+    as in :func:`configurations`.
     """
     rows = np.asarray(rows, dtype=float).reshape(-1, 7)
     k = rows.shape[0]
@@ -274,7 +328,7 @@ def refine(corner: Corner, T, rows, lower, upper, ref, w, *, tol: float, band: f
         th = np.clip(centre[:, :1] + half[:, :1] * u, (t4 - band)[:, None], (t4 + band)[:, None])  # (k, 9)
         TH = np.repeat(th, 9, axis=1)  # (k, 81): θ4 major
         S = np.tile(centre[:, 1:] + half[:, 1:] * u, (1, 9))
-        Q = configurations(corner, T, TH.ravel(), S.ravel(), lower, upper, ref, w).reshape(
+        Q = configurations(corner, T, TH.ravel(), S.ravel(), lower, upper, ref, w, seed_eps=seed_eps).reshape(
             k, 81 * len(MODES), 7
         )
         D = _scores(Q, lower, upper, ref, w, tol)  # (k, 81 · 9)

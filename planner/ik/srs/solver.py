@@ -57,6 +57,9 @@ _STARTS = 12  # the most candidates _multistart descends from
 _FAMILY_TOL = 1e-12  # m and rad: ‖e‖ an aligned family's member must be polished to
 _SEED_REACH = 1e-2  # rad (weighted norm): _with_families polishes seeds at most this farther than the answer
 _CORNER_ZOOMED = 4  # _with_corner zooms the nearest this many rows over (θ4, s) jointly
+_ELBOW_SAMPLES = 6  # _with_corner also scans θ4 = stretched ± band · 10^-k, k < this ...
+_ELBOW_DECADE = 0.1  # ... (the ratio of consecutive samples)
+_CORNER_SETTLED = 4  # _with_corner settles at most this many of its nearest rows that fail the check
 _REF_PATIENCE = 20  # _multistart's Newton from q_ref: iterations without halving the error before it stops
 _SETTLE_PATIENCE = 200  # _settled's last Newton from a seed: iterations without halving the error
 
@@ -386,9 +389,14 @@ class SrsIK:
         Near the stretched elbow the arm angle ψ resolves the outer angles poorly where a
         triple is near aligned; :func:`planner.ik.srs.corner.nearest` searches the same
         solutions by the shoulder sum s = θ1 + σ θ3 instead (exact rows, every elbow angle
-        the pose allows: θ4 ± τ), per aligned (θ2, θ6) pair of the chains. Its rows are checked
-        by :meth:`_passes`; the nearest one that passes replaces ``found`` when nearer in the
-        weighted norm (``found`` None: any that passes).
+        the pose allows: θ4 ± τ), per aligned (θ2, θ6) pair of the chains, plus a coarse scan
+        (:func:`planner.ik.srs.corner.sampled`) at θ4 = stretched ± band · 10^-k
+        (k < :data:`_ELBOW_SAMPLES`), the nearest rows of all zoomed over (θ4, s). A triple
+        aligned only to the misfit of a rounded arm (|ε| above FREE_EPS) also gives its free
+        pair's member nearest ref (``seed_eps`` = SEED_EPS), a solution to 2|ε| only. Rows are
+        checked by :meth:`_passes`; the nearest :data:`_CORNER_SETTLED` that fail it are settled
+        on the FK (:meth:`_settled`); the nearest that passes replaces ``found`` when nearer in
+        the weighted norm (``found`` None: any that passes).
         """
         ps = self.form.setup(T[None])
         if not ps.exists[0]:
@@ -401,34 +409,70 @@ class SrsIK:
         half = math.acos(min(max(float(ps.reach[0]), -1.0), 1.0))
         delta = self.form._delta4
         elbows = {float(_wrap_pi(x)) for x in (*ps.theta4[0].tolist(), delta + half, delta - half)}
+        # and across the band around the stretched elbow, log-spaced (a coarse scan, zoomed by
+        # refine): a joint on its limit can make the near solutions exist only at some θ4
+        # other than the closed form's within it
+        stretched = float(_wrap_pi(delta + math.pi))
+        band_elbows = [
+            stretched + g * band * _ELBOW_DECADE**k for g in (-1.0, 1.0) for k in range(_ELBOW_SAMPLES)
+        ]
+        # a triple aligned only to a rounded arm's misfit (|ε| > FREE_EPS): its free rows as seeds
+        eps = corner.SEED_EPS
         for mu in {(float(c.q[1]), float(c.q[5])) for c in self._chains}:
             form = corner.Corner(self.form, mu)
             zeros: list = []
             for theta4 in sorted(elbows):
                 rows += corner.nearest(
-                    form, T, theta4, self.lower, self.upper, ref, w, tol=LIMIT_TOL, band=band, zeros=zeros
+                    form,
+                    T,
+                    theta4,
+                    self.lower,
+                    self.upper,
+                    ref,
+                    w,
+                    tol=LIMIT_TOL,
+                    band=band,
+                    zeros=zeros,
+                    seed_eps=eps,
                 )
+            rows += list(
+                corner.sampled(
+                    form, T, band_elbows, self.lower, self.upper, ref, w, tol=LIMIT_TOL, seed_eps=eps
+                )
+            )
             done = sorted(elbows)
             for theta4 in zeros:  # the elbow angles where a triple aligns exactly: scanned too
                 if min(abs(theta4 - x) for x in done) > 1e-3 * abs(theta4) + 1e-15:
                     done.append(theta4)
                     rows += corner.nearest(
-                        form, T, theta4, self.lower, self.upper, ref, w, tol=LIMIT_TOL, band=0.0
+                        form, T, theta4, self.lower, self.upper, ref, w, tol=LIMIT_TOL, band=0.0, seed_eps=eps
                     )
             if rows:
                 R = np.array(rows)
                 near = R[np.argsort((w * (R - ref) ** 2).sum(-1))[:_CORNER_ZOOMED]]
-                rows += corner.refine(form, T, near, self.lower, self.upper, ref, w, tol=LIMIT_TOL, band=band)
+                rows += corner.refine(
+                    form, T, near, self.lower, self.upper, ref, w, tol=LIMIT_TOL, band=band, seed_eps=eps
+                )
         if not rows:
             return found
         Q = np.array(rows)
         d = (w * (Q - ref) ** 2).sum(-1)
-        d[~self._passes(T[None], Q[None])[0]] = np.inf
+        passes = self._passes(T[None], Q[None])[0]
+        kept = None
+        for j in np.argsort(np.where(passes, np.inf, d))[:_CORNER_SETTLED]:  # the seeds (free rows)
+            if passes[j] or not d[j] < best:
+                break
+            p = self._settled(T, Q[j], ref, w)
+            if p is not None and float(w @ (p - ref) ** 2) < best:
+                kept, best = p, float(w @ (p - ref) ** 2)
+        d[~passes] = np.inf
         k = int(np.argmin(d))
-        if not d[k] < best:
+        if d[k] < best:
+            kept = Q[k]
+        if kept is None:
             return found
-        psi, b = self.arm_angle(Q[k])
-        return Q[k], b, psi
+        psi, b = self.arm_angle(kept)
+        return kept, b, psi
 
     def _settled(self, T, seed, ref, w) -> np.ndarray | None:
         """Return ``seed`` polished onto T (Newton, else Gauss–Newton) and descended toward ref, or None.
