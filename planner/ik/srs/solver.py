@@ -110,6 +110,12 @@ class SrsIK:
         self._native = compiled_for(self.form, params, (_FK_TOL, *self._tol_gain))
         self._polisher = Polisher(arm)
         self._chains = family.chains(arm, self.form, self.lower, self.upper)
+        # the corner search's aligned (θ2, θ6): the chains', else every (φ + {0, π}) pair
+        self._corner_mus = {(float(c.q[1]), float(c.q[5])) for c in self._chains} or {
+            (float(_wrap_pi(self.form.phi[0] + a)), float(_wrap_pi(self.form.phi[1] + b)))
+            for a in (0.0, math.pi)
+            for b in (0.0, math.pi)
+        }
         self._inexact = params.misfit > _EXACT
         self._near = (math.inf, math.inf)  # set by _closed_nearest
         lo, hi = 2.0 * (self.form._K0 - self.form._rho4), 2.0 * (self.form._K0 + self.form._rho4)
@@ -377,10 +383,11 @@ class SrsIK:
         found = self._descended(T, ref, w, first)
         if self._near[0] <= search.FAMILY_GAP:
             found = self._with_families(T, ref, w, found)
-        if self._near[1] <= search.FAMILY_GAP and self._chains:
+        if self._near[1] <= search.FAMILY_GAP:
             if self._near[0] <= search.FAMILY_GAP:  # and a triple near aligned: the corner
                 found = self._with_corner(T, ref, w, found)
-            found = self._with_chains(T, ref, w, found)
+            if self._chains:
+                found = self._with_chains(T, ref, w, found)
         return found
 
     def _with_corner(self, T, ref, w, found):
@@ -418,7 +425,7 @@ class SrsIK:
         ]
         # a triple aligned only to a rounded arm's misfit (|ε| > FREE_EPS): its free rows as seeds
         eps = corner.SEED_EPS
-        for mu in {(float(c.q[1]), float(c.q[5])) for c in self._chains}:
+        for mu in self._corner_mus:
             form = corner.Corner(self.form, mu)
             zeros: list = []
             for theta4 in sorted(elbows):

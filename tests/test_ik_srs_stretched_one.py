@@ -1,0 +1,148 @@
+"""SrsIK.nearest with the elbow stretched and exactly one triple (near) aligned.
+
+θ4 within ±[1e-12, 1e-6] of stretched and one of θ2, θ6 in {0} ∪ ±[1e-12, 1e-6] (the other
+at least 0.05 rad from aligned): three odd axes come within that of one line and the pose
+fixes only their (signed) sum to first order, while the closed form's arm angle ψ resolves
+neither the elbow nor the aligned pair. 0–2 joints on their limits, q_ref uniform or q plus
+noise, on the nominal iiwa 14, pybullet's URDF rounded to 9–11 decimals and test_ik_srs's
+other SRS arm (no chain families: stretched at θ4 = δ4 + π, wrist aligned at θ6 = −π/2). The truths,
+written here: q itself (a solution: nearest is no farther from q_ref, to the slack the pose's
+rounding allows) and the aligned pair's member nearest q_ref with q's other joints (a
+solution to O(|θ_mid|): no nearer than nearest by more than 20 |θ_mid|).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_ik_srs import other_srs
+from test_ik_srs_family import _family_optimum
+from test_ik_srs_rounded import iiwa_urdf, in_limits, pose_error, slack
+
+import planner as pl
+from planner.ik.srs import SrsIK
+
+_ARMS: dict = {}
+
+
+@pytest.fixture(scope="module")
+def arms(tmp_path_factory):
+    """arms(digits) → (arm, SrsIK): the nominal iiwa 14 (None), pybullet's rounded URDF, or "other"."""
+    folder = tmp_path_factory.mktemp("stretched_one_urdfs")
+
+    def make(digits):
+        if digits not in _ARMS:
+            if digits is None:
+                arm = pl.robots.iiwa14()
+            elif digits == "other":
+                arm = other_srs()
+            else:
+                path = folder / f"iiwa_{digits}.urdf"
+                path.write_text(iiwa_urdf(digits))
+                arm = pl.robots.from_urdf(str(path), tip="tool0")
+            _ARMS[digits] = (arm, SrsIK(arm))
+        return _ARMS[digits]
+
+    return make
+
+
+_SMALL = st.tuples(st.sampled_from([-1.0, 1.0]), st.floats(6.0, 12.0)).map(lambda t: t[0] * 10.0 ** -t[1])
+
+
+@st.composite
+def stretched_one_cases(draw):
+    """(digits, the aligned middle joint 1 or 5, q (7,) as fractions and overrides, q_ref rule)."""
+    digits = draw(st.sampled_from([None, 9, 10, 11, "other"]))
+    mid = draw(st.sampled_from([1, 5]))
+    u = draw(st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7))
+    theta4 = draw(_SMALL)
+    theta_mid = draw(st.one_of(st.just(0.0), _SMALL))
+    on_limits = draw(st.lists(st.sampled_from([0, 2, 4, 6, 6 - mid]), max_size=2, unique=True))
+    sides = draw(st.lists(st.booleans(), min_size=2, max_size=2))
+    ref = draw(st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7))
+    noisy = draw(st.booleans())
+    return digits, mid, u, theta4, theta_mid, list(zip(on_limits, sides, strict=False)), ref, noisy
+
+
+def _check(arms, case):
+    digits, mid, u, theta4, theta_mid, limits, ref, noisy = case
+    arm, ik = arms(digits)
+    lower, upper = arm.lower, arm.upper
+    q = lower + np.array(u) * (upper - lower)
+    stretched = math.remainder(ik.form._delta4 + math.pi, 2.0 * math.pi)
+    q[3], q[mid] = stretched + theta4, ik.form.phi[mid // 4] + theta_mid
+    q[6 - mid] = math.copysign(max(abs(q[6 - mid]), 0.05), q[6 - mid])
+    for j, high in limits:
+        q[j] = upper[j] if high else lower[j]
+    q = np.clip(q, lower, upper)
+    r = lower + np.array(ref) * (upper - lower)
+    q_ref = np.clip(q + 0.6 * (np.array(ref) - 0.5), lower, upper) if noisy else r
+    T = arm.fk(q)
+    qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    dn = float(np.linalg.norm(qn - q_ref))
+    assert dn <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
+    i, k = (0, 2) if mid == 1 else (4, 6)
+    member = _family_optimum(q, q_ref, lower, upper, i, k)
+    assert dn <= np.linalg.norm(member - q_ref) + 20.0 * abs(theta_mid) + slack(arm, qn, T) + 1e-9
+
+
+@settings(derandomize=True, deadline=None, max_examples=14)
+@given(stretched_one_cases())
+def test_nearest_is_no_farther_than_known_solutions(arms, case):
+    """Stretched elbow, one triple aligned: nearest ≤ q and ≤ the aligned pair's nearest member."""
+    _check(arms, case)
+
+
+@pytest.mark.slow
+@settings(derandomize=True, deadline=None, max_examples=300)
+@given(stretched_one_cases())
+def test_nearest_is_no_farther_than_known_solutions_slow(arms, case):
+    """The same family, 300 draws."""
+    _check(arms, case)
+
+
+# held-out draws of this family (seeded, q on limits by the draw) where nearest was farther than
+# q before the corner search took misfit-aligned free pairs, the stretched band and arms
+# without chain families: (arm, q, q_ref)
+HELD_OUT = [
+    (None, [-1.7722795645460614, -2.99903792517594e-11, 1.225566400295076, -4.68987685676969e-10,
+            -2.630546879377037, 0.9752598548711773, -3.0543261909900767],
+     [-1.8004171429389124, -0.3365428881980682, 1.2056842346853904, -0.011602014329519463,
+      -2.2433782680360834, 1.535279891176886, -3.0543261909900767]),
+    (None, [-2.9670597283903604, 0.0, -1.2785986512169802, -3.318894842321563e-09, -1.68205721261863,
+            -1.5494124846258353, -0.21504280115027807],
+     [-2.9670597283903604, -0.08736813955177943, -1.2510100815114915, -0.13056447379531175,
+      -1.7071918634305618, -1.8747922172440137, -0.32714191257243364]),
+    (None, [2.3358559067945395, 1.97665983145392e-08, -1.4471625755598438, 1.6422279763058378e-08,
+            -2.9670597283903604, -2.0943951023931953, 1.6111077410572587],
+     [2.292151155018866, -0.052239554755380384, -1.1996473417415392, -0.4099572781161301,
+      -2.904231014209858, -2.0943951023931953, 1.5004710257988363]),
+    ("other", [1.564753536381831, 6.893876122934563e-11, -0.6214081847036945, -0.20131710837156727,
+               1.0159047570074065, -1.2281156421512454, -2.194004795546705],
+     [1.3594794129840828, 0.32815370283908235, -1.0027234312209328, -0.24260340125424384,
+      1.0136972711200252, -1.6255093073444864, -1.6774133023897613]),
+    ("other", [-0.8474912884556074, -3.4602310160479364e-07, 2.6, -0.2013171084594739, 1.0591815565835754,
+               0.8544409720654544, -1.8634659988863245],
+     [-0.8488207994148992, -0.4086923703999204, 2.6, -0.3, 0.8742382689277912, 0.7661348893001002,
+      -2.4860479822597177]),
+    ("other", [2.3256097031004908, 1.97665983145392e-08, -0.8218088708963567, -0.20131709195236058, -2.8,
+               -1.7, 1.1478322048234717],
+     [2.281904951324817, -0.052239554755380384, -0.574293637078052, -0.3, -2.7371712858194974, -1.7,
+      1.0371954895650493]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("case", range(len(HELD_OUT)))
+def test_held_out_stretched_one_aligned(arms, case):
+    """nearest(fk(q), q_ref) is no farther from q_ref than q (q clipped into the limits)."""
+    digits, q, q_ref = HELD_OUT[case]
+    arm, ik = arms(digits)
+    q = np.clip(np.array(q), arm.lower, arm.upper)
+    q_ref = np.array(q_ref)
+    T = arm.fk(q)
+    qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
