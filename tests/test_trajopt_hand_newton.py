@@ -221,3 +221,58 @@ def test_newton_equals_the_whole_nlp_on_more_via_sets(arm, monkeypatch, seed, gi
         assert fast.info["kkt_residual"] <= 1e-7
     assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)
     np.testing.assert_allclose(fast.q, whole.q, atol=1e-5)
+
+
+def _problem(arm, knots: int, weight: float):
+    """The Newton run's cost oracle for a hand target through one hand via (the module's _Problem)."""
+    from planner.trajopt import hand_newton
+
+    layout = Layout(arm.n, knots)
+    functions = hand_newton._functions(arm, layout.intervals)
+    if functions is None:
+        pytest.skip("no compiled interval functions (PLANNER_COMPILE=0 or no compiler)")
+    spline = Spline(layout, end_free=True)
+    via = (Via.hand(arm.position(QG), t=1.0),)
+    return hand_newton._Problem(arm, spline, Q0, None, via, arm.position(QG), weight, functions)
+
+
+def test_the_gauss_newton_hessian_is_the_exact_one_at_zero_residual(arm):
+    """At rest pieces (q' = q'' = u = 0) the hand jerk is 0: the exact Hessian is its JᵀJ part."""
+    pb = _problem(arm, 8, 1e-4)
+    rng = np.random.default_rng(11)
+    N, n = pb.spline.layout.intervals, arm.n
+    Y = np.zeros((N, 4, n))
+    Y[:, 0] = Q0 + rng.uniform(-0.3, 0.3, size=(N, n))
+    exact = pb.hessian_blocks(Y)
+    np.testing.assert_allclose(pb.gauss_newton_blocks(Y), exact, atol=1e-9 * np.abs(exact).max())
+    # away from rest: positive semi-definite per interval (the exact one is not, in general),
+    # and the exact one less it is the residuals' curvature, which vanishes with the residuals
+    Y[:, 1:] = rng.normal(size=(N, 3, n))
+    gn = pb.gauss_newton_blocks(Y).reshape(N, 4 * n, 4 * n)
+    assert np.all(np.linalg.eigvalsh(gn) >= -1e-9 * np.abs(gn).max())
+    gaps = []
+    for scale in (1e-2, 1e-3):
+        Z = Y.copy()
+        Z[:, 1:] *= scale
+        gaps.append(np.abs(pb.hessian_blocks(Z) - pb.gauss_newton_blocks(Z)).max())
+    assert gaps[1] <= 0.2 * gaps[0]  # linear in the residuals (which scale with the rates)
+
+
+@pytest.mark.parametrize("end", ["target", "q_goal"])
+def test_configurations_at_the_default_weight_equal_the_whole_nlp(arm, monkeypatch, end):
+    """At the default weight 1e-4 the joint-cost start is far from convex: Gauss–Newton steps, then Newton."""
+    qs = _configurations(3, seed=32)
+    times = T * np.arange(1, 4) / 4
+    via = [Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]
+    goal = {"target": arm.position(QG)} if end == "target" else {"q_goal": QG}
+    kwargs = dict(goal, duration=T, knots=20, cost="hand", v_max=None, via=via)
+    fast = min_jerk(arm, Q0, **kwargs)
+    assert fast.info["joint_weight"] == 1e-4
+    assert fast.info["solver"] == "newton" and fast.info["kkt_residual"] <= 1e-7
+    _whole_nlp(monkeypatch)
+    whole = min_jerk(arm, Q0, **kwargs)
+    assert whole.info["solver"] == "ipopt"
+    assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)
+    np.testing.assert_allclose(fast.q, whole.q, atol=1e-5)
+    for rec, q in zip(fast.info["via"], qs, strict=True):
+        np.testing.assert_allclose(fast.at(rec["t"])[0], q, atol=1e-9)

@@ -28,9 +28,14 @@ is one banded Cholesky of H (LAPACK ``pbtrf``) and a Schur complement A H⁻¹ A
 rows (:func:`newton`; exact Hessian: the interval blocks of
 :func:`planner.trajopt.nlp._interval_functions` compiled, plus λᵀ∇²p of each hand row).
 Where H is indefinite, H + ρAᵀA (the augmented Lagrangian's term: the same step, ρ g moved
-into the multipliers), else H + δI (a shortened step, never the answer's). From the
-joint-cost optimum it starts from, the steps stay feasible: each trial point is projected
-back onto the rows (Newton corrections within the span of H⁻¹Aᵀ) and accepted where the
+into the multipliers). Where no ρ makes it positive definite (the Lagrangian is not convex
+on the rows there: far from the optimum, at a small w, where the hand cost is flat along the
+self-motion), a Gauss–Newton step: the cost is a sum of squares (h/2)‖r_k‖² + wh‖u_k‖² of
+the hand-jerk residuals r_k and the jerks, so H_GN = Σ_k (h J_kᵀJ_k + 2wh on u_k) is positive
+definite and banded like H (:func:`_gauss_newton_factor`); exact Newton steps resume, for the
+quadratic end, once H + ρAᵀA is positive definite again, and only an exact full step ends
+a run. From the joint-cost optimum it starts from, the steps stay feasible: each trial point
+is projected back onto the rows (Newton corrections within the span of H⁻¹Aᵀ) and accepted where the
 Lagrangian decreases (Armijo; else the step is halved).
 
 Free via times are variables of the same Newton system (the cost does not depend on them on
@@ -83,12 +88,13 @@ ROW_TOL = 1e-11
 #: [rad] After a full step this short, the next step reuses the last Hessian (its factor):
 #: the benchmark's runs end with steps of ~1e-4 and ~1e-6, each a Hessian less.
 REUSE_STEP = 1e-3
-#: Newton steps before the run is declined (the benchmark's cases take 6–8).
-MAX_ITER = 20
-#: Steps with the shifted Hessian H + δI (no ρ made H + ρAᵀA positive definite) before the
-#: run is declined (the benchmark's cases take 0–3: the joint-cost start is not yet in the
-#: convex region; with w = 1e-4 a run stayed shifted for 30 steps).
-MAX_SHIFTED = 5
+#: Steps before the run is declined (the benchmark's hand cases take 8–10 at w = 1e-2; ARMAR
+#: through 5 configurations at w = 1e-4: 10–15).
+MAX_ITER = 40
+#: Gauss–Newton steps (where no ρ made H + ρAᵀA positive definite) before the run is
+#: declined (the benchmark's hand cases take 1–2 at w = 1e-2; through hand positions at
+#: w = 1e-4 a run took 30 and reached an optimum beyond the joint limits).
+MAX_GAUSS_NEWTON = 30
 #: Newton corrections of the rows that bring a trial point back onto them (else its step is
 #: halved), and the residual [m, rad] they bring it to.
 _PROJECTIONS = 6
@@ -247,6 +253,28 @@ def _hand_point(arm):
     )
 
 
+def _residual_jacobian(arm):
+    """Return the SX Function (y (4n), h) → J (6, 4n): the Jacobian of one interval's hand-jerk residuals.
+
+    The residuals r = (x⃛(τ_1), x⃛(τ_2)) of :func:`planner.trajopt.nlp._interval_functions`
+    (its cost (h/2) ‖r‖²): h JᵀJ is the Gauss–Newton part of that cost's Hessian (positive
+    semi-definite), the exact one less the residuals' curvature h Σ_c r_c ∇²r_c.
+    """
+    import casadi as ca
+
+    from planner.trajopt import nlp
+
+    n = arm.n
+    y, h = ca.SX.sym("y", 4 * n), ca.SX.sym("h")
+    q, v, a, u = (y[i * n : (i + 1) * n] for i in range(4))
+    jerk = nlp._hand_jerk_function(arm)
+    nodes = [
+        jerk(q + v * tau + a * tau**2 / 2 + u * tau**3 / 6, v + a * tau + u * tau**2 / 2, a + u * tau, u)
+        for tau in (h * (0.5 - np.sqrt(3.0) / 6.0), h * (0.5 + np.sqrt(3.0) / 6.0))
+    ]
+    return ca.Function("residual_jacobian", [y, h], [ca.densify(ca.jacobian(ca.vertcat(*nodes), y))])
+
+
 def _library_key(arm) -> str:
     """Return the cache key of an arm's compiled interval functions.
 
@@ -310,7 +338,8 @@ def _functions(arm, N: int) -> dict | None:
     """Return the arm's Functions for N intervals, or None (no compiled derivatives).
 
     {"point", "point_jacobian": :func:`_hand_point`, "maps": the interval cost, its
-    gradient and Hessian mapped over N intervals}.
+    gradient and Hessian mapped over N intervals, "residual_jacobian": :func:`_residual_jacobian`
+    mapped over them (CasADi's virtual machine)}.
     """
     from planner.trajopt import nlp
 
@@ -321,8 +350,15 @@ def _functions(arm, N: int) -> dict | None:
     if per_arm["library"] is None:
         return None
     if N not in per_arm:
-        per_arm[N] = [nlp._mapped(fn, N) for fn in per_arm["library"]]
-    return {"point": per_arm["hand_point"][0], "point_jacobian": per_arm["hand_point"][1], "maps": per_arm[N]}
+        residual = per_arm.setdefault("residual_jacobian", _residual_jacobian(arm))
+        per_arm[N] = [nlp._mapped(fn, N) for fn in per_arm["library"]], nlp._mapped(residual, N)
+    maps, residual_map = per_arm[N]
+    return {
+        "point": per_arm["hand_point"][0],
+        "point_jacobian": per_arm["hand_point"][1],
+        "maps": maps,
+        "residual_jacobian": residual_map,
+    }
 
 
 class _Buffered:
@@ -368,6 +404,7 @@ class _Problem:
         self.arm, self.spline, self.q0, self.q_end = arm, spline, q0, q_end
         self.vias, self.target, self.w = vias, target, weight
         self.cost_map, self.jac_map, self.hess_map = (_Buffered(fn) for fn in functions["maps"])
+        self.residual_map = _Buffered(functions["residual_jacobian"])
         n, h = spline.layout.n, spline.layout.h
         self.n, self.h = n, h
         self.B_n = np.kron(spline.B, np.eye(n))  # (q_k, q'_k, q''_k, u_k) stacked = B_n C[k : k + 4] stacked
@@ -415,6 +452,21 @@ class _Problem:
         """Return the Hessian of f in C as interval blocks (N, 4, n, 4, n), from the pieces Y (N, 4, n)."""
         N, n = len(Y), self.n
         hess_y = self.hess_map(Y.reshape(N, -1).T, self.h)[0].reshape(N, 4 * n, 4 * n)  # symmetric
+        u = np.arange(3 * n, 4 * n)
+        hess_y[:, u, u] += 2 * self.w * self.h
+        return (self.B_n.T @ hess_y @ self.B_n).reshape(N, 4, n, 4, n)
+
+    def gauss_newton_blocks(self, Y: np.ndarray) -> np.ndarray:
+        """Return the Gauss–Newton Hessian of f in C as interval blocks (N, 4, n, 4, n), from the pieces Y.
+
+        Per interval, in y = (q_k, q'_k, q''_k, u_k): h JᵀJ (J (6, 4n): :func:`_residual_jacobian`)
+        plus the regularization's 2wh on the jerks; then Bᵀ(·)B in its control points. Positive
+        semi-definite per interval, and positive definite summed over them for w > 0 (the
+        jerks u_k determine the variable control points: third differences from the fixed start).
+        """
+        N, n = len(Y), self.n
+        J = self.residual_map(Y.reshape(N, -1).T, self.h)[0].reshape(N, 4 * n, 6).transpose(0, 2, 1)
+        hess_y = self.h * np.einsum("kri,krj->kij", J, J)
         u = np.arange(3 * n, 4 * n)
         hess_y[:, u, u] += 2 * self.w * self.h
         return (self.B_n.T @ hess_y @ self.B_n).reshape(N, 4, n, 4, n)
@@ -491,21 +543,21 @@ class _Problem:
         return g_all, out, (H_cs, H_ss)
 
 
-def _factor(spline: Spline, blocks, rows: list[_Rows], rho: float) -> tuple[np.ndarray, float, float]:
-    """Return (banded Cholesky factor, ρ, δ) of H + ρ AᵀA + δI, positive definite.
+def _factor(spline: Spline, blocks, rows: list[_Rows], rho: float) -> tuple[np.ndarray, float]:
+    """Return (banded Cholesky factor, ρ) of H + ρ AᵀA, positive definite, or raise LinAlgError.
 
-    H (the interval ``blocks``) when it is positive definite itself (ρ = δ = 0); else with
+    H (the interval ``blocks``) when it is positive definite itself (ρ = 0); else with
     the augmented Lagrangian's term ρ AᵀA (``rows``: each row group's Jacobian on its
     interval, within the band), from the last iterate's ρ (or 10⁻⁸ ‖H‖ / ‖AᵀA‖) × 100ʲ, j < 6: the
     same Newton step (A d = −g makes ρ AᵀA d = −ρ Aᵀg, moved into the multipliers, λ = λ' − ρ g),
     and positive definite for a large enough ρ wherever the Hessian is positive definite on
-    the rows' null space (a strict minimum). Failing that, H + δI (δ from 10⁻⁸ ‖H‖): a
-    shortened step, never taken as the answer.
+    the rows' null space (a strict minimum). Failing that, LinAlgError (the caller takes a
+    Gauss–Newton step).
     """
     ab = spline.band(blocks)
     if rho == 0.0:
         with contextlib.suppress(LinAlgError):
-            return cholesky_banded(ab, lower=True, check_finite=False), 0.0, 0.0
+            return cholesky_banded(ab, lower=True, check_finite=False), 0.0
     penalty = np.zeros_like(blocks)
     for r in rows:
         penalty[r.k] += np.einsum("rai,rbj->aibj", r.window, r.window)
@@ -514,16 +566,9 @@ def _factor(spline: Spline, blocks, rows: list[_Rows], rho: float) -> tuple[np.n
     rho = rho or 1e-8 * scale / max(float(np.max(np.abs(ab_penalty[0]))), 1e-300)
     for _ in range(6):
         with contextlib.suppress(LinAlgError):
-            return cholesky_banded(ab + rho * ab_penalty, lower=True, check_finite=False), rho, 0.0
+            return cholesky_banded(ab + rho * ab_penalty, lower=True, check_finite=False), rho
         rho *= 100.0
-    delta = 1e-8 * scale
-    for _ in range(12):
-        shifted = ab.copy()
-        shifted[0] += delta
-        with contextlib.suppress(LinAlgError):
-            return cholesky_banded(shifted, lower=True, check_finite=False), 0.0, delta
-        delta *= 10.0
-    raise LinAlgError("the Hessian stays indefinite")
+    raise LinAlgError("the Hessian is indefinite on the rows' null space")
 
 
 def newton(
@@ -538,6 +583,7 @@ def newton(
     target: np.ndarray | None = None,
     q_goal: np.ndarray | None = None,
     free: np.ndarray | None = None,
+    limits: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict | None:
     """Solve the hand cost through ``vias`` by Newton's method on the KKT system (module docstring).
 
@@ -561,6 +607,10 @@ def newton(
         The hand position at the end, or the end configuration (exactly one).
     free : array of bool (m,), optional
         Which via times are variables.
+    limits : (array (n,), array (n,)), optional
+        Joint limits [rad] the caller will hold the answer to: the run is declined once a
+        full exact Newton step of size d leaves a knot beyond them by more than d (the
+        answer, ~d² from there at quadratic convergence, would leave them too).
 
     Returns
     -------
@@ -571,7 +621,7 @@ def newton(
         "kkt_residual": ‖∇f + Aᵀλ‖∞ / max(1, ‖∇f‖∞) in the variables (the whole NLP's
         stationarity with its dynamics multipliers eliminated), "rows": the largest row
         residual [m, rad]}; None when it does not converge within :data:`MAX_ITER` steps,
-        the Hessian needs a shift at the answer (not a proven minimum there), a free time
+        it takes more than :data:`MAX_GAUSS_NEWTON` Gauss–Newton steps, a free time
         leaves its gaps, or the compiled derivatives are unavailable.
     """
     start = time.perf_counter()
@@ -588,9 +638,9 @@ def newton(
     s = np.array(s0, dtype=float)
     lam: np.ndarray | None = None
     rho, last = 0.0, np.inf  # last: the size of the last step when it was a full Newton step
-    shifted = 0  # steps taken with H + δI
-    hessian = None  # the last (factor, H_cs, H_ss) of an unshifted Hessian
-    shift = 0.0
+    gauss_newton = 0  # Gauss–Newton steps taken
+    hessian = None  # the last (factor, H_cs, H_ss) of the exact Hessian
+    exact = True  # whether the last step's Hessian was the exact one
     for iteration in range(MAX_ITER + 1):
         f, grad_C, Y = pb.gradient(C)
         grad = (spline.E.T @ grad_C).ravel()
@@ -624,14 +674,18 @@ def newton(
         else:
             blocks = pb.hessian_blocks(Y)
             g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, blocks=blocks, free=free)
-            try:
-                factor, rho, shift = _factor(spline, blocks, rows, rho)
-            except LinAlgError:
-                return None
             A, A_s = np.vstack([r.A for r in rows]), _time_columns(rows, free_idx, pb)
+            try:
+                factor, rho = _factor(spline, blocks, rows, rho)
+                exact = True
+            except LinAlgError:  # not yet where the Lagrangian is convex on the rows: Gauss–Newton
+                try:
+                    factor, rho, exact = _gauss_newton_factor(pb, Y), 0.0, False
+                except LinAlgError:
+                    return None
             if rho > 0:  # the penalty ρ‖g‖²/2 on the time rows too
                 H_cs, H_ss = H_cs + rho * A.T @ A_s, H_ss + rho * A_s.T @ A_s
-            hessian = (factor, H_cs, H_ss) if shift == 0.0 else None
+            hessian = (factor, H_cs, H_ss) if exact else None
         A, A_s = np.vstack([r.A for r in rows]), _time_columns(rows, free_idx, pb)
         kkt = _Kkt(factor, A, A_s, H_cs, H_ss)
         d_c, d_s, lam_new = kkt.step(grad, np.zeros(m_s), g)
@@ -641,11 +695,31 @@ def newton(
             return None
         C, s, alpha = accepted
         step = max(float(np.max(np.abs(d_c))), float(np.max(np.abs(d_s), initial=0.0)))
-        last = step if alpha == 1.0 and shift == 0.0 else np.inf
-        shifted += shift > 0.0
-        if shifted > MAX_SHIFTED:  # far from a convex region: the whole NLP's interior point does better
+        last = step if alpha == 1.0 and exact else np.inf
+        if limits is not None and last < np.inf and _beyond(layout, spline.knots(C), limits) > step:
+            return None
+        gauss_newton += not exact
+        if gauss_newton > MAX_GAUSS_NEWTON:  # far from a convex region: the whole NLP's interior point
             return None
     return None
+
+
+def _beyond(layout: Layout, x: np.ndarray, limits: tuple[np.ndarray, np.ndarray]) -> float:
+    """Return max_k,j max(q_kj − upper_j, lower_j − q_kj) [rad] of the knot positions of x (≤ 0 within)."""
+    Q = layout.split(x)[0]
+    return float(max(np.max(Q - limits[1]), np.max(limits[0] - Q)))
+
+
+def _gauss_newton_factor(pb: _Problem, Y: np.ndarray) -> np.ndarray:
+    """Return the banded Cholesky factor of the Gauss–Newton Hessian H_GN at the pieces Y (N, 4, n).
+
+    H_GN = Σ_k (interval k's h JᵀJ + 2wh on its jerks) (:meth:`_Problem.gauss_newton_blocks`),
+    positive definite for w > 0; the hand rows' curvature λᵀ∇²p in the control points is left
+    out (the constrained Gauss–Newton step), their curvature in the free times kept (without it
+    the times' steps overshoot: halved at every step in the benchmark's free-time case).
+    Raises LinAlgError where rounding leaves it indefinite (w ≈ 0).
+    """
+    return cholesky_banded(pb.spline.band(pb.gauss_newton_blocks(Y)), lower=True, check_finite=False)
 
 
 def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: float):

@@ -649,6 +649,7 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
         target=pb.target if kind == "position" else None,
         q_goal=end if kind == "q" else None,
         free=free,
+        limits=checked_limits(arm, pb.q0, end),
     )
     if found is None:
         return None
