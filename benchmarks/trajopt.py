@@ -556,6 +556,7 @@ def _via_cases(arm, rng, knots: int):
     given = [dict(t=t) for t in times]
     free = [{} for _ in times]
     hand_cost = dict(hand, cost="hand", joint_weight=1e-2)
+    default = dict(hand, cost="hand")  # the default joint weight w = 1e-4
     return (
         [
             (
@@ -611,6 +612,21 @@ def _via_cases(arm, rng, knots: int):
             (
                 "5 configurations, given times, hand cost",
                 dict(hand_cost, via=[Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]),
+                "newton",
+            ),
+            (
+                "5 configurations, given times, hand cost at the default weight",
+                dict(default, via=[Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]),
+                "newton",
+            ),
+            (
+                "5 hand positions, given times, hand cost at the default weight",
+                dict(default, via=[Via.hand(p, **g) for p, g in zip(positions, given, strict=True)]),
+                "newton",
+            ),
+            (
+                "5 hand positions, free times, hand cost at the default weight",
+                dict(default, via=[Via.hand(p) for p in positions]),
                 "newton",
             ),
         ],
@@ -674,18 +690,21 @@ def _via_row(arm, label: str, kwargs: dict, repeat: int, knots: int) -> tuple:
     )
 
 
-def bench_via(repeat: int, knots: int) -> list:
-    """Rows of the --via benchmark (module docstring)."""
+def bench_via(repeat: int, knots: int, only: str | None = None) -> list:
+    """Rows of the --via benchmark (module docstring); with ``only``, the cases whose label contains it."""
     arm = pl.robots.armar7()
     cases, positions, times = _via_cases(arm, np.random.default_rng(0), knots)
     rows = []
     for label, kwargs, before in cases:
+        if only is not None and only not in label:
+            continue
         rows.append(_via_row(arm, label, kwargs, repeat, knots))
         if before:
             with _whole_nlp(before):
                 rows.append(_via_row(arm, label + " — whole NLP (before)", kwargs, repeat, knots))
-    rows.append(_derivative_free(arm, cases[0][1], cases[1][1]))
-    rows += bench_drake_via(arm, positions, times, repeat)
+    if only is None:
+        rows.append(_derivative_free(arm, cases[0][1], cases[1][1]))
+        rows += bench_drake_via(arm, positions, times, repeat)
     return rows
 
 
@@ -807,6 +826,7 @@ def main(argv=None) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--first-call", action="store_true", help="the first-call benchmark only")
     parser.add_argument("--via", action="store_true", help="the via-point benchmark only")
+    parser.add_argument("--only", help="with --via: only the cases whose label contains this text")
     parser.add_argument("--before", help="with --first-call: a checkout of planner before the NLP cache")
     args = parser.parse_args(argv)
     if args.first_call:
@@ -821,7 +841,7 @@ def main(argv=None) -> None:
         return
     if args.via:
         load = os.getloadavg()[0]
-        rows = bench_via(args.repeat, args.knots)
+        rows = bench_via(args.repeat, args.knots, args.only)
         print("| what | solver time [ms] | call [ms] | CPU [ms] | notes |")
         print("|---|---:|---:|---:|---|")
         for row in rows:

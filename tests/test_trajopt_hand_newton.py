@@ -276,3 +276,54 @@ def test_configurations_at_the_default_weight_equal_the_whole_nlp(arm, monkeypat
     np.testing.assert_allclose(fast.q, whole.q, atol=1e-5)
     for rec, q in zip(fast.info["via"], qs, strict=True):
         np.testing.assert_allclose(fast.at(rec["t"])[0], q, atol=1e-9)
+
+
+IIWA_Q0 = np.array([0.1, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
+IIWA_QG = np.array([0.6, 0.3, 0.2, -1.5, 0.3, 0.5, 0.4])
+
+
+def _family_case(name: str, seed: int, kind: str, weight: float):
+    """(arm, q0, min_jerk keywords) of one case: 3 via points near the straight path (±0.1 rad)."""
+    arm = pl.robots.armar7() if name == "armar7" else pl.robots.iiwa7()
+    q0, qg = (Q0, QG) if name == "armar7" else (IIWA_Q0, IIWA_QG)
+    rng = np.random.default_rng(seed)
+    qs = [q0 + (qg - q0) * (i + 1) / 4 + rng.uniform(-0.1, 0.1, q0.size) for i in range(3)]
+    times = T * np.arange(1, 4) / 4
+    if kind == "configurations":
+        via = [Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]
+    else:
+        via = [
+            Via.hand(arm.position(q), t=t if kind == "given" else None)
+            for q, t in zip(qs, times, strict=True)
+        ]
+    kwargs = dict(target=arm.position(qg), duration=T, knots=20, cost="hand", joint_weight=weight, v_max=None)
+    return arm, q0, dict(kwargs, via=via)
+
+
+def test_the_iiwa_at_the_default_weight_equals_the_whole_nlp(monkeypatch):
+    """A second arm (its hand position independent of the last joint: sparse cost derivatives)."""
+    arm, q0, kwargs = _family_case("iiwa7", 0, "configurations", 1e-4)
+    fast = min_jerk(arm, q0, **kwargs)
+    assert fast.info["solver"] == "newton" and fast.info["kkt_residual"] <= 1e-7
+    _whole_nlp(monkeypatch)
+    whole = min_jerk(arm, q0, **kwargs)
+    assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)
+    np.testing.assert_allclose(fast.q, whole.q, atol=1e-5)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("weight", [1e-5, 1e-4, 1e-3, 1e-2])
+@pytest.mark.parametrize("kind", ["configurations", "given", "free"])
+@pytest.mark.parametrize("name", ["armar7", "iiwa7"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_weight_family_equals_the_whole_nlp(monkeypatch, name, kind, weight, seed):
+    """Whichever path solves (Newton, or the whole NLP where Newton declines): the whole NLP's optimum."""
+    if (name, kind, weight, seed) == ("iiwa7", "configurations", 1e-5, 0):
+        pytest.xfail("Newton reaches a different local optimum, 2.8e-5 (relative) above the whole NLP's")
+    arm, q0, kwargs = _family_case(name, seed, kind, weight)
+    fast = min_jerk(arm, q0, **kwargs)
+    if fast.info["solver"] == "newton":
+        assert fast.info["kkt_residual"] <= 1e-7
+    _whole_nlp(monkeypatch)
+    whole = min_jerk(arm, q0, **kwargs)
+    assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)

@@ -361,6 +361,18 @@ def _functions(arm, N: int) -> dict | None:
     }
 
 
+def _densified(fn):
+    """Return fn with its outputs dense (structural zeros stored).
+
+    E.g. the cost gradient of an arm whose hand position does not depend on a joint (the
+    iiwa's last joint turns the flange about its own axis): a structurally zero column.
+    """
+    import casadi as ca
+
+    args = [ca.MX.sym(fn.name_in(i), fn.sparsity_in(i)) for i in range(fn.n_in())]
+    return ca.Function(f"{fn.name()}_dense", args, [ca.densify(out) for out in fn.call(args)])
+
+
 class _Buffered:
     """A CasADi Function evaluated on numpy buffers (no DM conversion): dense outputs, column-major, flat.
 
@@ -368,6 +380,8 @@ class _Buffered:
     """
 
     def __init__(self, fn):
+        if not all(fn.sparsity_out(i).is_dense() for i in range(fn.n_out())):
+            fn = _densified(fn)
         self.buffer, self.run = fn.buffer()
         self.args = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
         self.out = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
@@ -375,8 +389,6 @@ class _Buffered:
             self.buffer.set_arg(i, memoryview(a))
         for i, o in enumerate(self.out):
             self.buffer.set_res(i, memoryview(o))
-        if not all(fn.sparsity_out(i).is_dense() for i in range(fn.n_out())):
-            raise ValueError(f"{fn.name()}: a sparse output")
 
     def __call__(self, *values) -> list[np.ndarray]:
         """Return copies of the outputs at the inputs (arrays, read column-major)."""
