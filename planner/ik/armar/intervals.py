@@ -23,6 +23,12 @@ gives ψ (ψ + π) itself, the double point where the condition can hold at one 
 reach root at c = 1, the stretched arm (θ4 = 0, ‖w − S(ψ)‖ = l_u + l_f), is not scanned:
 θ1 = ψ is then the only feasible value and the solutions form a θ3/θ5 family
 (:func:`planner.ik.armar.closed_form.stretched_family`, used by ArmarIK before any scan).
+At any other reach event the two branches meet (θ3 ∈ {0, π}; a fold,
+:func:`planner.ik.armar.closed_form.is_fold`), where the grid point's solution is the member
+of δ's rounding band within the limits (:func:`planner.ik.armar.closed_form.fold_member`):
+with θ2 on its limit there, the computed δ alone put a joint ~1e-8 beyond its limit and the
+feasible θ1 (sometimes a single point) was lost. θ3 + θ5 counts as a limit of its own
+(:func:`planner.ik.armar.closed_form.pair_margin`, in the margins of θ3 and θ5).
 The limits of θ3, θ5, θ6 and θ7 have no such closed form. So: the closed-form breakpoints
 and a uniform grid of step ≤ π/``n_scan`` (at least 3 points between consecutive breakpoints) are evaluated
 at once by :func:`planner.ik.armar.closed_form.solve_arrays`, for both branches σ = ±1; every
@@ -120,7 +126,7 @@ def closed_form_breakpoints(lengths, lower, upper, w) -> np.ndarray:
     """
     ls, lu, lf = lengths
     wx, wy, wz = (float(v) for v in w)
-    rho = math.hypot(wx, wy)
+    rho = math.sqrt(wx * wx + wy * wy)
     lo1, hi1 = float(lower[0]), float(upper[0])
     cs = []
     if rho > 1e-12:
@@ -158,7 +164,7 @@ def _closed_form_ok(lengths, lower, upper, w, th1: float) -> bool:
     d2 = vx * vx + vy * vy + wz * wz
     c4 = (d2 - lu * lu - lf * lf) / (2.0 * lu * lf)
     a_, b_ = c1 * wx + s1 * wy - ls, -wz
-    rr = math.hypot(a_, b_)
+    rr = math.sqrt(a_ * a_ + b_ * b_)
     k = (d2 + lu * lu - lf * lf) / (2.0 * lu)
     if rr == 0.0 or abs(k) > rr or c4 > 1.0 or math.acos(max(c4, -1.0)) > upper[3] + LIMIT_TOL:
         return False
@@ -404,7 +410,7 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
 
     def evaluate(th):
         """(exists, closed, f) at θ1: the branch exists, θ1, θ2, θ4 within LIMIT_TOL; f as above."""
-        q = branch_scalar(lengths, lo_l, wl, Rl, th, s)
+        q = branch_scalar(lengths, lo_l, wl, Rl, th, s, upper=hi_l)
         if q is None:
             return False, False, -1.0
         closed = lo_l[0] - tol <= th <= hi_l[0] + tol and q[1] <= hi_l[1] + tol and q[3] <= hi_l[3] + tol
@@ -412,7 +418,7 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
 
     def past(th):
         """(ok, f) past a θ2 or θ4 event: f with θ2's and θ4's margins (−inf: no branch), ok: f ≥ 0."""
-        q = branch_scalar(lengths, lo_l, wl, Rl, th, s)
+        q = branch_scalar(lengths, lo_l, wl, Rl, th, s, upper=hi_l)
         if q is None or not lo_l[0] - tol <= th <= hi_l[0] + tol:
             return False, -math.inf
         m = min(scanned_margin(q, lo_l, hi_l), _arc_margin(q[1], lo_l[1], hi_l[1]), hi_l[3] - q[3])
@@ -475,7 +481,7 @@ def _event_error(lengths, w, th: float) -> float:
     """
     ls, lu, lf = lengths
     wx, wy, wz = w
-    rho = math.hypot(wx, wy)
+    rho = math.sqrt(wx * wx + wy * wy)
     sin = abs(math.sin(th - math.atan2(wy, wx)))
     if rho <= 1e-12 or sin * sin <= 2.0 * _DOUBLE_ROOT:
         return 0.0
