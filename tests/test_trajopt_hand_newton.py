@@ -317,11 +317,14 @@ def test_the_iiwa_at_the_default_weight_equals_the_whole_nlp(monkeypatch):
 @pytest.mark.parametrize("name", ["armar7", "iiwa7"])
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_weight_family_equals_the_whole_nlp(monkeypatch, name, kind, weight, seed):
-    """Whichever path solves (Newton, or the whole NLP where Newton declines): the whole NLP's optimum."""
-    if (name, kind, weight, seed) == ("iiwa7", "configurations", 1e-5, 0):
-        pytest.xfail("Newton reaches a different local optimum, 2.8e-5 (relative) above the whole NLP's")
+    """Whichever path solves (Newton, or the whole NLP where Newton declines): the whole NLP's optimum.
+
+    w = 1e-5 is below Newton's MIN_WEIGHT (there it reached a higher local optimum in 2 of
+    these 16 cases): the whole NLP solves.
+    """
     arm, q0, kwargs = _family_case(name, seed, kind, weight)
     fast = min_jerk(arm, q0, **kwargs)
+    assert (fast.info["solver"] == "newton") <= (weight >= 1e-4)
     if fast.info["solver"] == "newton":
         assert fast.info["kkt_residual"] <= 1e-7
     _whole_nlp(monkeypatch)

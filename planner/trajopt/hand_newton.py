@@ -95,6 +95,11 @@ MAX_ITER = 40
 #: declined (the benchmark's hand cases take 1–2 at w = 1e-2; through hand positions at
 #: w = 1e-4 a run took 30 and reached an optimum beyond the joint limits).
 MAX_GAUSS_NEWTON = 30
+#: [m²/rad²] The least joint weight w Newton's run takes: below it the hand cost is so flat
+#: along the self-motion that the run, from the joint-cost optimum, reached a local optimum
+#: above the whole NLP's (w = 1e-5: 2 of 16 cases, by 0.7 % and 2.8e-5 relative; from 1e-4
+#: up, 0 of 36: tests/test_trajopt_hand_newton.py's slow family), so the whole NLP solves.
+MIN_WEIGHT = 1e-4
 #: Newton corrections of the rows that bring a trial point back onto them (else its step is
 #: halved), and the residual [m, rad] they bring it to.
 _PROJECTIONS = 6

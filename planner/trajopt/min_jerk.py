@@ -47,6 +47,7 @@ from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, Planne
 from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
+from planner.trajopt.hand_newton import MIN_WEIGHT as NEWTON_MIN_WEIGHT
 from planner.trajopt.hand_newton import newton
 from planner.trajopt.nlp import HandNLP, hand_nlp, interval_excess, velocity_excess, via_layout
 from planner.trajopt.qp import qp_solvers, solve_joint_qp
@@ -613,9 +614,12 @@ def _newton_applies(pb: _Problem, kind: str, free) -> bool:
     Equality via points only (hand positions and configurations, tolerance 0; a stop at a
     given time), a hand-position or configuration end, and no rate bound on the jerk or the
     acceleration (their rows are checked afterwards like the others, but an active one is
-    common there and the whole NLP then solves twice).
+    common there and the whole NLP then solves twice), and a joint weight of at least
+    :data:`planner.trajopt.hand_newton.MIN_WEIGHT`.
     """
     if kind not in ("position", "q") or pb.a_max is not None or pb.j_max is not None:
+        return False
+    if pb.joint_weight < NEWTON_MIN_WEIGHT:
         return False
     return all(
         v.kind in ("position", "q") and v.tol == 0.0 and not (v.stop and f)
