@@ -221,3 +221,112 @@ def test_newton_equals_the_whole_nlp_on_more_via_sets(arm, monkeypatch, seed, gi
         assert fast.info["kkt_residual"] <= 1e-7
     assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)
     np.testing.assert_allclose(fast.q, whole.q, atol=1e-5)
+
+
+def _problem(arm, knots: int, weight: float):
+    """The Newton run's cost oracle for a hand target through one hand via (the module's _Problem)."""
+    from planner.trajopt import hand_newton
+
+    layout = Layout(arm.n, knots)
+    functions = hand_newton._functions(arm, layout.intervals)
+    if functions is None:
+        pytest.skip("no compiled interval functions (PLANNER_COMPILE=0 or no compiler)")
+    spline = Spline(layout, end_free=True)
+    via = (Via.hand(arm.position(QG), t=1.0),)
+    return hand_newton._Problem(arm, spline, Q0, None, via, arm.position(QG), weight, functions)
+
+
+def test_the_gauss_newton_hessian_is_the_exact_one_at_zero_residual(arm):
+    """At rest pieces (q' = q'' = u = 0) the hand jerk is 0: the exact Hessian is its JᵀJ part."""
+    pb = _problem(arm, 8, 1e-4)
+    rng = np.random.default_rng(11)
+    N, n = pb.spline.layout.intervals, arm.n
+    Y = np.zeros((N, 4, n))
+    Y[:, 0] = Q0 + rng.uniform(-0.3, 0.3, size=(N, n))
+    exact = pb.hessian_blocks(Y)
+    np.testing.assert_allclose(pb.gauss_newton_blocks(Y), exact, atol=1e-9 * np.abs(exact).max())
+    # away from rest: positive semi-definite per interval (the exact one is not, in general),
+    # and the exact one less it is the residuals' curvature, which vanishes with the residuals
+    Y[:, 1:] = rng.normal(size=(N, 3, n))
+    gn = pb.gauss_newton_blocks(Y).reshape(N, 4 * n, 4 * n)
+    assert np.all(np.linalg.eigvalsh(gn) >= -1e-9 * np.abs(gn).max())
+    gaps = []
+    for scale in (1e-2, 1e-3):
+        Z = Y.copy()
+        Z[:, 1:] *= scale
+        gaps.append(np.abs(pb.hessian_blocks(Z) - pb.gauss_newton_blocks(Z)).max())
+    assert gaps[1] <= 0.2 * gaps[0]  # linear in the residuals (which scale with the rates)
+
+
+@pytest.mark.parametrize("end", ["target", "q_goal"])
+def test_configurations_at_the_default_weight_equal_the_whole_nlp(arm, monkeypatch, end):
+    """At the default weight 1e-4 the joint-cost start is far from convex: Gauss–Newton steps, then Newton."""
+    qs = _configurations(3, seed=32)
+    times = T * np.arange(1, 4) / 4
+    via = [Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]
+    goal = {"target": arm.position(QG)} if end == "target" else {"q_goal": QG}
+    kwargs = dict(goal, duration=T, knots=20, cost="hand", v_max=None, via=via)
+    fast = min_jerk(arm, Q0, **kwargs)
+    assert fast.info["joint_weight"] == 1e-4
+    assert fast.info["solver"] == "newton" and fast.info["kkt_residual"] <= 1e-7
+    _whole_nlp(monkeypatch)
+    whole = min_jerk(arm, Q0, **kwargs)
+    assert whole.info["solver"] == "ipopt"
+    assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)
+    np.testing.assert_allclose(fast.q, whole.q, atol=1e-5)
+    for rec, q in zip(fast.info["via"], qs, strict=True):
+        np.testing.assert_allclose(fast.at(rec["t"])[0], q, atol=1e-9)
+
+
+IIWA_Q0 = np.array([0.1, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
+IIWA_QG = np.array([0.6, 0.3, 0.2, -1.5, 0.3, 0.5, 0.4])
+
+
+def _family_case(name: str, seed: int, kind: str, weight: float):
+    """(arm, q0, min_jerk keywords) of one case: 3 via points near the straight path (±0.1 rad)."""
+    arm = pl.robots.armar7() if name == "armar7" else pl.robots.iiwa7()
+    q0, qg = (Q0, QG) if name == "armar7" else (IIWA_Q0, IIWA_QG)
+    rng = np.random.default_rng(seed)
+    qs = [q0 + (qg - q0) * (i + 1) / 4 + rng.uniform(-0.1, 0.1, q0.size) for i in range(3)]
+    times = T * np.arange(1, 4) / 4
+    if kind == "configurations":
+        via = [Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]
+    else:
+        via = [
+            Via.hand(arm.position(q), t=t if kind == "given" else None)
+            for q, t in zip(qs, times, strict=True)
+        ]
+    kwargs = dict(target=arm.position(qg), duration=T, knots=20, cost="hand", joint_weight=weight, v_max=None)
+    return arm, q0, dict(kwargs, via=via)
+
+
+def test_the_iiwa_at_the_default_weight_equals_the_whole_nlp(monkeypatch):
+    """A second arm (its hand position independent of the last joint: sparse cost derivatives)."""
+    arm, q0, kwargs = _family_case("iiwa7", 0, "configurations", 1e-4)
+    fast = min_jerk(arm, q0, **kwargs)
+    assert fast.info["solver"] == "newton" and fast.info["kkt_residual"] <= 1e-7
+    _whole_nlp(monkeypatch)
+    whole = min_jerk(arm, q0, **kwargs)
+    assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)
+    np.testing.assert_allclose(fast.q, whole.q, atol=1e-5)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("weight", [1e-5, 1e-4, 1e-3, 1e-2])
+@pytest.mark.parametrize("kind", ["configurations", "given", "free"])
+@pytest.mark.parametrize("name", ["armar7", "iiwa7"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_weight_family_equals_the_whole_nlp(monkeypatch, name, kind, weight, seed):
+    """Whichever path solves (Newton, or the whole NLP where Newton declines): the whole NLP's optimum.
+
+    w = 1e-5 is below Newton's MIN_WEIGHT (there it reached a higher local optimum in 2 of
+    these 16 cases): the whole NLP solves.
+    """
+    arm, q0, kwargs = _family_case(name, seed, kind, weight)
+    fast = min_jerk(arm, q0, **kwargs)
+    assert (fast.info["solver"] == "newton") <= (weight >= 1e-4)
+    if fast.info["solver"] == "newton":
+        assert fast.info["kkt_residual"] <= 1e-7
+    _whole_nlp(monkeypatch)
+    whole = min_jerk(arm, q0, **kwargs)
+    assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)
