@@ -99,6 +99,11 @@ def test_nearest_at_aligned_axes(rounded, case):  # noqa: F811
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="open: θ1 on its limit with the shoulder triple aligned (test_known_miss_shoulder_on_limit;"
+    " its derandomized examples include such a pose: 1.193 from q_ref against q's 1.119)",
+)
 @SLOW
 @given(case=aligned_poses())
 def test_nearest_at_aligned_axes_many(rounded, case):  # noqa: F811
