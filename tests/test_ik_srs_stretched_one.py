@@ -8,7 +8,7 @@ noise, on the nominal iiwa 14, pybullet's URDF rounded to 9–11 decimals and te
 other SRS arm (no chain families: stretched at θ4 = δ4 + π, wrist aligned at θ6 = −π/2). The truths,
 written here: q itself (a solution: nearest is no farther from q_ref, to the slack the pose's
 rounding allows) and, where θ_mid is exactly aligned, the aligned pair's member nearest q_ref
-with q's other joints (an exact solution then, whatever θ4).
+with q's other joints (an exact solution then, whatever θ4: to the misfit of a rounded arm).
 """
 
 import math
@@ -88,8 +88,10 @@ def _check(arms, case):
     if theta_mid == 0.0:  # the pair's axes coincide exactly (any θ4): its members are solutions
         i, k = (0, 2) if mid == 1 else (4, 6)
         member = _family_optimum(q, q_ref, lower, upper, i, k)
-        assert pose_error(arm, member, T) <= 1e-12
-        assert dn <= np.linalg.norm(member - q_ref) + slack(arm, qn, T) + 1e-9
+        e = pose_error(arm, member, T)  # ~1e-16, or the rounded arm's misfit times the move
+        assert e <= 1e-9
+        # the elbow's share of the slack: √(e / c), c ≥ 0.1 m the elbow's curvature
+        assert dn <= np.linalg.norm(member - q_ref) + math.sqrt(e / 0.1) + slack(arm, qn, T) + 1e-9
 
 
 @settings(derandomize=True, deadline=None, max_examples=6)
