@@ -178,17 +178,6 @@ def test_configurations_and_a_stop_with_the_hand_cost_equal_the_whole_nlp(arm, m
     assert stop["speed"] <= 1e-9 and stop["acceleration"] <= 1e-9
 
 
-def test_an_active_limit_leaves_it_to_the_whole_nlp(arm):
-    """Seed 31 at 20 knots: the optimum rests on a joint limit (Newton's unbounded answer leaves it)."""
-    qs = _configurations(3, seed=31)
-    times = T * np.arange(1, 4) / 4
-    via = [Via.hand(arm.position(q), t=t) for q, t in zip(qs, times, strict=True)]
-    kwargs = dict(target=arm.position(QG), duration=T, knots=20, cost="hand", joint_weight=1e-2, v_max=None)
-    traj = min_jerk(arm, Q0, via=via, **kwargs)
-    assert traj.info["solver"] == "ipopt" and 0.0 <= traj.info["limit_margin"] <= 1e-8
-    assert "kkt_residual" not in traj.info
-
-
 def test_an_active_velocity_bound_leaves_it_to_the_whole_nlp(arm):
     qs = _configurations(2, seed=33)
     times = T * np.arange(1, 3) / 3

@@ -43,9 +43,18 @@ the uniform grid; a row's derivative in s_v is its next derivative of the cubic,
 C² in s, so the rows are twice differentiable in s across knots): one Newton run instead of
 a search over solves at fixed times.
 
-Joint limits and rate bounds are not rows: :func:`planner.trajopt.min_jerk` accepts the
-answer only where the motion stays strictly within every bound the whole NLP imposes (then
-it is a KKT point of that NLP, its bound multipliers 0), and solves the whole NLP otherwise.
+Joint limits enter as an active set (``bounds``, :class:`_Bounds`): the whole NLP bounds the
+knots and, with its Bézier rows, the inner Bézier points P1, P2 of every interval's cubic
+(linear in the control points: (4c_{k+1} + 2c_{k+2}) / 6, (2c_{k+1} + 4c_{k+2}) / 6), so
+within them the cubic is within the limits. The active ones are equality rows beside the via
+rows (a few rows each in the Schur complement): a step that would cross an inactive bound is
+cut at the first crossing and the bound joins the set; near a stationary point of the set
+(a full step below :data:`REUSE_STEP`, or at the end) the bound whose multiplier has the
+wrong sign (λ of an upper bound ≥ 0, of a lower one ≤ 0 with ∇f + Aᵀλ = 0) leaves it. An
+answer is a KKT point of the whole NLP with those bounds: every bound held, the active ones'
+multipliers of the right sign, stationarity to :data:`KKT_TOL` with their rows in it.
+Rate bounds are not rows: :func:`planner.trajopt.min_jerk` accepts the answer only where
+the motion stays strictly within them, and solves the whole NLP otherwise.
 """
 
 from __future__ import annotations
@@ -57,11 +66,12 @@ import json
 import os
 import re
 import time
+import warnings
 import weakref
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded, lu_factor, lu_solve
+from scipy.linalg import LinAlgError, LinAlgWarning, cho_solve_banded, cholesky_banded, lu_factor, lu_solve
 
 from planner._native import (
     cache_dir,
@@ -103,6 +113,17 @@ MIN_WEIGHT = 1e-4
 #: Newton corrections of the rows that bring a trial point back onto them (else its step is
 #: halved), and the residual [m, rad] they bring it to.
 _PROJECTIONS = 6
+#: A step cut shorter than this fraction at a bound is not taken: the bound joins the active
+#: set at once and the step is solved again with it.
+_MIN_CUT = 1e-6
+#: [rad] How far beyond its bound an inactive Bézier point may be carried by rounding before
+#: it joins the active set (the answer is held to its bounds to :data:`ROW_TOL`).
+_BEYOND = 1e-13
+#: [rad] How far a step cut at a bound may carry the points over their bounds (they join
+#: the active set); farther, the step is halved.
+_CARRY = 1e-6
+#: A point whose change along a step is below this fraction of the step is not moving (rounding).
+_MOVES = 1e-9
 _PROJECTED = 1e-12
 
 
@@ -414,12 +435,139 @@ class _Rows:
     window: np.ndarray  # its Jacobian (r, 4, n) in C[k : k + 4]
 
 
+#: The Bézier points of interval k's cubic in its control points C[k : k + 4] (rows): the knot
+#: q_k = (c_k + 4c_{k+1} + c_{k+2}) / 6, P1 = q_k + h q'_k / 3 = (4c_{k+1} + 2c_{k+2}) / 6 and
+#: P2 = q_k + 2h q'_k / 3 + h² q''_k / 6 = (2c_{k+1} + 4c_{k+2}) / 6; the last knot q_N is the
+#: last interval's σ = 1, (c_N + 4c_{N+1} + c_{N+2}) / 6.
+_BEZIER = np.array([[1.0, 4.0, 1.0, 0.0], [0.0, 4.0, 2.0, 0.0], [0.0, 2.0, 4.0, 0.0]]) / 6.0
+_LAST_KNOT = np.array([0.0, 1.0, 4.0, 1.0]) / 6.0
+
+
+class _Bounds:
+    """The whole NLP's joint-limit bounds lo ≤ b(C) ≤ hi on the Bézier points, and the active set.
+
+    Points (3N + 1): per interval k its knot, P1 and P2 (:data:`_BEZIER`), then the last knot;
+    ``lo``, ``hi`` (3N + 1, n) [rad, normalized as q]: the knots' variable bounds and the
+    Bézier-point rows' (:func:`planner.trajopt.transcription.bezier_bounds`), so within them
+    the whole cubic is within the limits (convex hull). Points on fixed control points only
+    (q0, a fixed end) are not variables and never active; with a free end the last
+    interval's P1 and P2 are q_end, the last knot, whose row alone is kept. ``active``: (point, joint, side)
+    with side +1 for b = hi, −1 for b = lo; each an equality row b_pj(C) − bound = 0 of
+    Newton's system, its multiplier λ of the sign of side at a KKT point (∇f + Aᵀλ = 0).
+    """
+
+    def __init__(self, spline: Spline, lo: np.ndarray, hi: np.ndarray):
+        N = spline.layout.intervals
+        self.k = np.r_[np.repeat(np.arange(N), 3), N - 1]
+        self.coef = np.vstack([np.tile(_BEZIER, (N, 1)), _LAST_KNOT])
+        self.lo, self.hi = lo, hi
+        self.slots, self.P = spline.slots, spline.P
+        self.movable = np.any((spline.slots[self.k] >= 0) & (self.coef != 0.0), axis=1)
+        if spline.end_free:  # the last interval's P1 = P2 = q_N = q_end, the same bounds: the knot's row
+            self.movable[3 * N - 2 : 3 * N] = False
+        self.active: list[tuple[int, int, int]] = []
+
+    def values(self, C: np.ndarray) -> np.ndarray:
+        """Return the Bézier points (3N + 1, n) of control points C (N + 3, n) (linear in C)."""
+        windows = np.stack([C[self.k + a] for a in range(4)], axis=1)
+        return np.einsum("ma,maj->mj", self.coef, windows)
+
+    def rows(self, spline: Spline, C: np.ndarray) -> list[_Rows]:
+        """Return the active bounds' rows b_pj(C) − bound (one each), Jacobian from :data:`_BEZIER`."""
+        V = self.values(C)
+        n = spline.layout.n
+        out = []
+        for p, j, side in self.active:
+            window = np.zeros((1, 4, n))
+            window[0, :, j] = self.coef[p]
+            bound = self.hi[p, j] if side > 0 else self.lo[p, j]
+            out.append(
+                _Rows(
+                    np.array([V[p, j] - bound]),
+                    spline.gather(window, int(self.k[p])),
+                    np.zeros(1),
+                    int(self.k[p]),
+                    window,
+                )
+            )
+        return out
+
+    def coefficients(self, p: int) -> np.ndarray:
+        """Return point p's coefficients (P,) on the variable blocks (the same for every joint)."""
+        out = np.zeros(self.P)
+        for a, slot in enumerate(self.slots[self.k[p]]):
+            if slot >= 0:
+                out[slot] += self.coef[p, a]
+        return out
+
+    def inactive(self) -> np.ndarray:
+        """Return the mask (3N + 1, n) of the movable points the active set neither holds nor determines.
+
+        Determined: a point whose coefficients are a combination of the active points' of its
+        joint (e.g. P1, P2 of the last interval and the last knot, all q_end for a free end; or
+        every point of a segment at rest on a limit): its row would make the system singular.
+        """
+        mask = np.broadcast_to(self.movable[:, None], self.lo.shape).copy()
+        for j in {j for _, j, _ in self.active}:
+            held = [p for p, jj, _ in self.active if jj == j]
+            mask[held, j] = False
+            rows = np.array([self.coefficients(p) for p in held])
+            support = np.any(rows != 0.0, axis=0)
+            rank = np.linalg.matrix_rank(rows)
+            for p in np.nonzero(mask[:, j])[0]:
+                c = self.coefficients(int(p))
+                if not np.any(c[~support]) and np.linalg.matrix_rank(np.vstack([rows, c])) == rank:
+                    mask[p, j] = False
+        return mask
+
+    def beyond(self, C: np.ndarray, mask: np.ndarray) -> float:
+        """Return the largest excess [rad] of the points of ``mask`` (3N + 1, n) of C over their bounds."""
+        V = self.values(C)
+        excess = np.maximum(V - self.hi, self.lo - V)
+        return float(np.max(excess[mask], initial=-np.inf))
+
+    def activate_beyond(self, C: np.ndarray) -> bool:
+        """Add every inactive point beyond its bound by more than :data:`_BEYOND`; tell whether any.
+
+        (A projection's nonlinear corrections may carry a point over; a point the active ones
+        determine, e.g. on a segment at rest on a limit, stays on it to rounding and is left out.)
+        """
+        V, mask = self.values(C), self.inactive()
+        added = False
+        for side, beyond in ((1, V > self.hi + _BEYOND), (-1, V < self.lo - _BEYOND)):
+            for p, j in zip(*np.nonzero(beyond & mask), strict=True):
+                self.active.append((int(p), int(j), side))
+                added = True
+        return added
+
+    def blocking(self, C: np.ndarray, D: np.ndarray) -> tuple[float, tuple[int, int, int] | None]:
+        """Return (α, bound): the first crossing α ∈ (0, 1) of an inactive bound along C + αD, or (1, None).
+
+        D (N + 3, n): the step in the control points (0 on the fixed ones); the points are
+        linear in C, so b(C + αD) = b(C) + α b(D).
+        """
+        V, dV, mask = self.values(C), self.values(D), self.inactive()
+        moves = _MOVES * float(
+            np.max(np.abs(D), initial=0.0)
+        )  # below: rounding (a point the active ones fix)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            up = np.where(mask & (dV > moves), np.maximum(self.hi - V, 0.0) / dV, np.inf)
+            down = np.where(mask & (dV < -moves), np.minimum(self.lo - V, 0.0) / dV, np.inf)
+        best: tuple[float, tuple[int, int, int] | None] = 1.0, None
+        for side, ratio in ((1, up), (-1, down)):
+            index = np.unravel_index(int(np.argmin(ratio)), ratio.shape)
+            if ratio[index] < best[0]:
+                best = max(float(ratio[index]), 0.0), (int(index[0]), int(index[1]), side)
+        return best
+
+
 class _Problem:
     """f, its derivatives and the rows at control points C (see :func:`newton`)."""
 
     def __init__(self, arm, spline: Spline, q0, q_end, vias, target, weight: float, functions: dict):
         self.arm, self.spline, self.q0, self.q_end = arm, spline, q0, q_end
         self.vias, self.target, self.w = vias, target, weight
+        self.bounds: _Bounds | None = None  # the joint-limit bounds, their active rows after the via rows
         self.cost_map, self.jac_map, self.hess_map = (_Buffered(fn) for fn in functions["maps"])
         self.residual_map = _Buffered(functions["residual_jacobian"])
         n, h = spline.layout.n, spline.layout.h
@@ -556,6 +704,10 @@ class _Problem:
             if Hp is not None and blocks is not None:
                 blocks[k] += np.einsum("a,ij,b->aibj", b, Hp, b)
             out.append(_Rows(g, A, ds, k, jac_window))
+        if self.bounds is not None and self.bounds.active:
+            extra = self.bounds.rows(sp, C)
+            out += extra
+            values += [r.g for r in extra]
         g_all = np.concatenate(values) if values else np.zeros(0)
         return g_all, out, (H_cs, H_ss)
 
@@ -601,6 +753,7 @@ def newton(
     q_goal: np.ndarray | None = None,
     free: np.ndarray | None = None,
     limits: tuple[np.ndarray, np.ndarray] | None = None,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict | None:
     """Solve the hand cost through ``vias`` by Newton's method on the KKT system (module docstring).
 
@@ -627,7 +780,14 @@ def newton(
     limits : (array (n,), array (n,)), optional
         Joint limits [rad] the caller will hold the answer to: the run is declined once a
         full exact Newton step of size d leaves a knot beyond them by more than d (the
-        answer, ~d² from there at quadratic convergence, would leave them too).
+        answer, ~d² from there at quadratic convergence, would leave them too). Not with
+        ``bounds``.
+    bounds : (array (3N + 1, n), array (3N + 1, n)), optional
+        The whole NLP's bounds lo ≤ b ≤ hi [rad] on the Bézier points b of the motion
+        (:class:`_Bounds`: per interval its knot, P1, P2; then the last knot), held as an
+        active set: a bound that a step would cross is added as an equality row (the step
+        cut at the first crossing), one whose multiplier has the wrong sign at a stationary
+        point of the current set dropped. The start must be within them.
 
     Returns
     -------
@@ -636,8 +796,10 @@ def newton(
         rows' multipliers (via rows in order, then the target's), "iterations", "time" [s]
         of the run, "build_time" [s] of its functions (0 once built in the process),
         "kkt_residual": ‖∇f + Aᵀλ‖∞ / max(1, ‖∇f‖∞) in the variables (the whole NLP's
-        stationarity with its dynamics multipliers eliminated), "rows": the largest row
-        residual [m, rad]}; None when it does not converge within :data:`MAX_ITER` steps,
+        stationarity with its dynamics multipliers eliminated, the active bounds' rows
+        included), "rows": the largest row residual [m, rad], "active": the active bounds
+        [(point, joint, side)], "bound_multipliers": theirs (side × λ ≥ 0)}; None when it
+        does not converge within :data:`MAX_ITER` steps,
         it takes more than :data:`MAX_GAUSS_NEWTON` Gauss–Newton steps, a free time
         leaves its gaps, or the compiled derivatives are unavailable.
     """
@@ -653,6 +815,11 @@ def newton(
     m_s = free_idx.size
     C = spline.control_points(spline.variables(spline.from_knots(x0)), q0, q_goal)
     s = np.array(s0, dtype=float)
+    if bounds is not None:
+        pb.bounds = _Bounds(spline, *bounds)
+        if pb.bounds.activate_beyond(C):  # the start must be within them
+            return None
+        limits = None
     lam: np.ndarray | None = None
     rho, last = 0.0, np.inf  # last: the size of the last step when it was a full Newton step
     gauss_newton = 0  # Gauss–Newton steps taken
@@ -669,12 +836,22 @@ def newton(
             residual = float(np.max(np.abs(np.r_[grad + A.T @ lam, A_s.T @ lam])))
             residual /= max(1.0, float(np.max(np.abs(grad))))
             viol = float(np.max(np.abs(g), initial=0.0))
-            if last <= FINAL_STEP and residual <= KKT_TOL and viol <= ROW_TOL:
+            wrong = _wrong_sign(pb, lam, grad)
+            if last <= FINAL_STEP and residual <= KKT_TOL and viol <= ROW_TOL and wrong is not None:
+                # stationary on the active set, a bound pulling the wrong way: release it
+                del pb.bounds.active[wrong]  # type: ignore[union-attr]  # wrong is None without bounds
+                g, rows, _ = pb.evaluate_rows(C, s, jacobian=True, free=free)
+                lam = np.delete(lam, pb.size + wrong)
+                last, hessian = np.inf, None
+            elif last <= FINAL_STEP and residual <= KKT_TOL and viol <= ROW_TOL:
+                active = [] if pb.bounds is None else list(pb.bounds.active)
                 return {
                     "x": spline.knots(C),
                     "s": s,
                     "f": f,
-                    "lam": lam,
+                    "lam": lam[: pb.size],
+                    "active": active,
+                    "bound_multipliers": np.array([side for _, _, side in active]) * lam[pb.size :],
                     "iterations": iteration,
                     "time": time.perf_counter() - built,
                     "build_time": built - start,
@@ -683,6 +860,8 @@ def newton(
                 }
         if iteration == MAX_ITER:
             return None
+        if pb.bounds is not None and pb.bounds.activate_beyond(C):  # a projection's rounding
+            hessian = None
         if last <= REUSE_STEP and hessian is not None:
             # the last Hessian again (a chord step): after a full step this short it changed by
             # O(step), so the step still contracts the error by O(step); the rows are new
@@ -704,15 +883,36 @@ def newton(
                 H_cs, H_ss = H_cs + rho * A.T @ A_s, H_ss + rho * A_s.T @ A_s
             hessian = (factor, H_cs, H_ss) if exact else None
         A, A_s = np.vstack([r.A for r in rows]), _time_columns(rows, free_idx, pb)
-        kkt = _Kkt(factor, A, A_s, H_cs, H_ss)
+        try:
+            kkt = _Kkt(factor, A, A_s, H_cs, H_ss)
+        except LinAlgError:  # dependent rows (a degenerate active set): the whole NLP's interior point
+            return None
         d_c, d_s, lam_new = kkt.step(grad, np.zeros(m_s), g)
         lam = lam_new - rho * g  # the multipliers of the unpenalized system
-        accepted = _line_search(pb, kkt, (C, s, f, lam), (d_c, d_s), free_idx, float(grad @ d_c))
+        cut, blocking = 1.0, None
+        if pb.bounds is not None:  # the step ends at the first bound it would cross
+            D = spline.control_points(d_c.reshape(spline.P, layout.n), np.zeros(layout.n), np.zeros(layout.n))
+            cut, blocking = pb.bounds.blocking(C, D)
+            if blocking is not None and cut < _MIN_CUT:  # on the bound already: hold it, step again
+                pb.bounds.active.append(blocking)
+                last, hessian = np.inf, None
+                continue
+        accepted = _line_search(
+            pb, kkt, (C, s, f, lam), (d_c, d_s), free_idx, float(grad @ d_c), alpha=cut, blocking=blocking
+        )
         if accepted is None:
             return None
         C, s, alpha = accepted
+        if blocking is not None and alpha == cut:
+            pb.bounds.active.append(blocking)  # type: ignore[union-attr]  # blocking is None without bounds
+            hessian = None
         step = max(float(np.max(np.abs(d_c))), float(np.max(np.abs(d_s), initial=0.0)))
         last = step if alpha == 1.0 and exact else np.inf
+        wrong = _wrong_sign(pb, lam, grad) if last <= REUSE_STEP else None
+        if wrong is not None:  # near the set's stationary point, a bound pulling the wrong way: release it
+            del pb.bounds.active[wrong]  # type: ignore[union-attr]  # wrong is None without bounds
+            lam = np.delete(lam, pb.size + wrong)
+            last, hessian = np.inf, None
         if limits is not None and last < np.inf and _beyond(layout, spline.knots(C), limits) > step:
             return None
         gauss_newton += not exact
@@ -739,7 +939,21 @@ def _gauss_newton_factor(pb: _Problem, Y: np.ndarray) -> np.ndarray:
     return cholesky_banded(pb.spline.band(pb.gauss_newton_blocks(Y)), lower=True, check_finite=False)
 
 
-def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: float):
+def _wrong_sign(pb: _Problem, lam: np.ndarray, grad: np.ndarray) -> int | None:
+    """Return the index in the active set of the bound whose multiplier has the most wrong sign, or None.
+
+    Wrong: side × λ < −:data:`KKT_TOL` max(1, ‖∇f‖∞) (an upper bound's λ ≥ 0, a lower one's ≤ 0).
+    """
+    if pb.bounds is None or not pb.bounds.active:
+        return None
+    signed = np.array([side for _, _, side in pb.bounds.active]) * lam[pb.size :]
+    worst = int(np.argmin(signed))
+    return worst if signed[worst] < -KKT_TOL * max(1.0, float(np.max(np.abs(grad)))) else None
+
+
+def _line_search(
+    pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: float, *, alpha: float = 1.0, blocking=None
+):
     """Return (C, s, α) of the accepted step from ``point`` along ``direction``, or None.
 
     ``point`` = (C, s, f, λ), ``direction`` = (d_c, d_s), ``slope`` = ∇fᵀd_c. Feasible
@@ -747,14 +961,19 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
     the span of H⁻¹Aᵀ (the rows' Jacobian taken at the trial point: quadratic convergence,
     :data:`_PROJECTIONS` at most, to :data:`_PROJECTED`), accepted where the Lagrangian
     decreases (Armijo, within its rounding at the answer, ~1e-13 of f over 49 intervals);
-    else α halved, down to 10⁻⁸.
+    else α halved, down to 10⁻⁸. ``alpha``: the first trial (the step cut at a bound);
+    ``blocking``: that bound (point, joint, side). A step cut at a bound may carry points
+    over their bounds by :data:`_CARRY` (the projection moves the bound and its neighbours,
+    crossing at nearly the same α, by O(α²d²)): they join the active set and the next
+    Newton step, their rows linear, removes their residuals.
     """
     spline = pb.spline
     C, s, f, lam = point
     d_c, d_s = direction
     c_vars = spline.variables(C)
     P, n = c_vars.shape
-    alpha = 1.0
+    free_points = None if pb.bounds is None else pb.bounds.inactive()
+    carry = _CARRY if blocking is not None else _BEYOND
     while alpha > 1e-8:
         s_try = s.copy()
         s_try[free_idx] += alpha * d_s
@@ -763,12 +982,17 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
             g_try, rows_try, _ = pb.evaluate_rows(C_try, s_try, jacobian=True)
             if float(np.max(np.abs(g_try), initial=0.0)) <= _PROJECTED:
+                if free_points is not None and pb.bounds.beyond(C_try, free_points) > carry:  # type: ignore[union-attr]
+                    break  # the projection carried a point over its bound: a shorter step
                 merit = pb.cost(C_try) + float(lam @ g_try)
                 if merit <= f + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
                     return C_try, s_try, alpha
                 break
             A_try = np.vstack([r.A for r in rows_try])
-            c_try = c_try - (kkt.X @ np.linalg.solve(A_try @ kkt.X, g_try)).reshape(P, n)
+            try:
+                c_try = c_try - (kkt.X @ np.linalg.solve(A_try @ kkt.X, g_try)).reshape(P, n)
+            except np.linalg.LinAlgError:  # dependent rows at the trial point: a shorter step
+                break
         alpha /= 2.0
     return None
 
@@ -791,7 +1015,11 @@ class _Kkt:
             K = np.block([[H_ss - H_cs.T @ self.Xs, K12], [K12.T, -A @ self.X]])
         else:
             K = -A @ self.X
-        self.lu = lu_factor(K)
+        with warnings.catch_warnings():  # an exact zero pivot: raised below
+            warnings.simplefilter("ignore", LinAlgWarning)
+            self.lu = lu_factor(K, check_finite=False)
+        if not np.all(np.isfinite(self.lu[0])) or np.any(np.diag(self.lu[0]) == 0.0):
+            raise LinAlgError("the rows are linearly dependent")
 
     def step(self, r_c, r_s, r_g):
         """Return (d_c, d_s, λ) for the right-hand sides (r_c, r_s, r_g)."""
@@ -815,7 +1043,7 @@ def _time_columns(rows, free_idx, pb) -> np.ndarray:
     out = np.zeros((total, free_idx.size))
     col = {int(i): j for j, i in enumerate(free_idx)}
     offset = 0
-    for (_, _, i), r in zip(pb.rows, rows, strict=True):
+    for (_, _, i), r in zip(pb.rows, rows[: len(pb.rows)], strict=True):
         if i is not None and int(i) in col:
             out[offset : offset + r.g.size, col[int(i)]] = r.ds
         offset += r.g.size

@@ -48,6 +48,7 @@ from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
 from planner.trajopt.hand_newton import MIN_WEIGHT as NEWTON_MIN_WEIGHT
+from planner.trajopt.hand_newton import ROW_TOL as NEWTON_ROW_TOL
 from planner.trajopt.hand_newton import newton
 from planner.trajopt.nlp import HandNLP, hand_nlp, interval_excess, velocity_excess, via_layout
 from planner.trajopt.qp import qp_solvers, solve_joint_qp
@@ -631,12 +632,14 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
     """Solve the hand cost through the via points by Newton's method: (x, λ_x, record, f, s), or None.
 
     :func:`planner.trajopt.hand_newton.newton` from the normalized variables and times of
-    ``guess`` (the joint-cost optimum), free times as variables. None (the whole NLP then
-    solves) when it does not converge, or when its motion is not strictly within every
-    inequality the whole NLP imposes: the variable bounds (joint limits moved inward by the
-    margin, v_max), the rows IPOPT would add between the knots (its cubic within half the
-    margin of a limit, its velocity beyond v_max). Otherwise it is a KKT point of that NLP
-    with every inequality multiplier 0; the record's ``kkt_residual`` is its stationarity.
+    ``guess`` (the joint-cost optimum), free times as variables, the joint limits as an
+    active set on the knots and Bézier points (:func:`_bezier_point_bounds`: the whole NLP's
+    variable bounds and Bézier rows). None (the whole NLP then solves) when it does not
+    converge, or when its motion leaves a bound the whole NLP imposes (a knot by more than
+    the rows' tolerance, within the margin), comes within half the margin of a limit between
+    the knots, or reaches v_max. Otherwise it is a KKT point of that NLP (the active bounds'
+    multipliers of the right sign, the others 0; ``info["interval_limits"]`` "bezier" when an
+    inner Bézier point's bound is active); the record's ``kkt_residual`` is its stationarity.
     ``prior``: the record of the solve that gave the guess (its solve and build times are
     added to the record's).
     """
@@ -653,14 +656,16 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
         target=pb.target if kind == "position" else None,
         q_goal=end if kind == "q" else None,
         free=free,
-        limits=checked_limits(arm, pb.q0, end),
+        bounds=_bezier_point_bounds(pb, end, bounds_),
     )
     if found is None:
         return None
     lb, ub = bounds_
     fixed = lb == ub
     x = np.where(fixed, lb, found["x"])  # q0, the rests, a fixed end: rounding off their values
-    if not np.all(fixed | ((x > lb) & (x < ub))):
+    # an active bound holds to rounding (its row's residual ≤ ROW_TOL), within the margin
+    slack = np.where(np.arange(x.size) < layout.knots * layout.n, NEWTON_ROW_TOL, 0.0)
+    if not np.all(fixed | ((x > lb - slack) & (x < ub + slack))):
         return None
     near = _near_limits(layout, *checked_limits(arm, pb.q0, end), pb.q0, end)
     if interval_excess(layout, x, *near) > 0:
@@ -670,7 +675,7 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
     _, _, _, U = layout.split(x)
     f = float(found["f"])
     info.update(
-        interval_limits="knots",
+        interval_limits="bezier" if any(point % 3 for point, _, _ in found["active"]) else "knots",
         velocity_midpoints=False,
         joint_weight=pb.joint_weight,
         hand_jerk=(f - pb.joint_weight * layout.h * float(np.sum(U**2))) / pb.duration**5,
@@ -690,6 +695,21 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
         "midpoint_multipliers": np.zeros((layout.intervals, layout.n)),
     }
     return x, np.zeros(layout.size), record, f, found["s"]
+
+
+def _bezier_point_bounds(pb: _Problem, end, bounds_) -> tuple[np.ndarray, np.ndarray]:
+    """Return the bounds (lo, hi) (3N + 1, n) [rad] on the Bézier points, in :func:`newton`'s order.
+
+    Per interval k its knot q_k (the variable bounds ``bounds_``), P1 and P2 (the Bézier-point
+    rows' :func:`planner.trajopt.transcription.bezier_bounds`); then the last knot.
+    """
+    layout = pb.layout
+    K, n = layout.knots, layout.n
+    knot_lo, knot_hi = (b[: K * n].reshape(K, n) for b in bounds_)
+    bez_lo, bez_hi = bezier_bounds(layout, pb.arm, pb.q0, end)
+    lo = np.vstack([np.stack([knot_lo[:-1], bez_lo[0], bez_lo[1]], axis=1).reshape(-1, n), knot_lo[-1:]])
+    hi = np.vstack([np.stack([knot_hi[:-1], bez_hi[0], bez_hi[1]], axis=1).reshape(-1, n), knot_hi[-1:]])
+    return lo, hi
 
 
 #: [rad] The largest change of a via configuration the tangent dZ*/ds may predict for the next
