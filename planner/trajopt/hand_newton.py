@@ -547,9 +547,8 @@ class _Bounds:
         linear in C, so b(C + αD) = b(C) + α b(D).
         """
         V, dV, mask = self.values(C), self.values(D), self.inactive()
-        moves = _MOVES * float(
-            np.max(np.abs(D), initial=0.0)
-        )  # below: rounding (a point the active ones fix)
+        # a change below this is rounding (a point the active ones fix)
+        moves = _MOVES * float(np.max(np.abs(D), initial=0.0))
         with np.errstate(divide="ignore", invalid="ignore"):
             up = np.where(mask & (dV > moves), np.maximum(self.hi - V, 0.0) / dV, np.inf)
             down = np.where(mask & (dV < -moves), np.minimum(self.lo - V, 0.0) / dV, np.inf)
