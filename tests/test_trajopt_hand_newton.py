@@ -318,4 +318,20 @@ def test_the_weight_family_equals_the_whole_nlp(monkeypatch, name, kind, weight,
         assert fast.info["kkt_residual"] <= 1e-7
     _whole_nlp(monkeypatch)
     whole = min_jerk(arm, q0, **kwargs)
-    assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)
+    _no_worse_than_the_whole_nlp(arm, fast, whole)
+
+
+def _no_worse_than_the_whole_nlp(arm, fast, whole):
+    """The whole NLP's cost (1e-6 relative), or below it: a lower local optimum, feasible.
+
+    With joint limits active Newton's active set may end at a lower optimum than IPOPT's
+    (with free times it did: armar7, seed 0, w = 1e-4, 3.8e-4 below, and IPOPT at Newton's
+    times too; and a higher one, iiwa7, seed 1, 2.5e-4 above, so with free times the active
+    set is not used); a lower one is held to the limits by dense sampling and the via points.
+    """
+    assert fast.info["cost"] <= whole.info["cost"] * (1 + 1e-6)
+    if fast.info["cost"] < whole.info["cost"] * (1 - 1e-6):
+        q = fast.at(np.linspace(0.0, fast.duration, 2001))[0]
+        assert np.all(q >= arm.lower) and np.all(q <= arm.upper)
+        assert all(rec["error"] <= 1e-9 for rec in fast.info["via"])
+        assert fast.info["target_error"] <= 1e-9

@@ -82,13 +82,14 @@ def test_five_hand_positions_at_the_default_weight_equal_the_whole_nlp(arm, monk
 @pytest.mark.parametrize("seed", [0, 31, 32])
 @pytest.mark.parametrize("given", [True, False])
 def test_the_limit_family_equals_the_whole_nlp_or_declines(arm, monkeypatch, seed, given):
-    """Hand positions at w = 1e-4: where Newton answers, the whole NLP's cost; else IPOPT's answer."""
+    """Hand positions at w = 1e-4: Newton's answer has the whole NLP's cost or below; else IPOPT's."""
     via = _hand_vias(arm, 5, seed=seed, given=given)
     kwargs = dict(target=arm.position(QG), duration=T, knots=50, cost="hand", v_max=None, via=via)
     fast = min_jerk(arm, Q0, **kwargs)
     with monkeypatch.context() as patch:
         patch.setattr(MIN_JERK, "_solve_newton", lambda *args, **kw: None)
         whole = min_jerk(arm, Q0, **kwargs)
-    assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)
+    assert fast.info["cost"] <= whole.info["cost"] * (1 + 1e-6)  # or a lower local optimum, feasible:
+    assert _limit_distance(arm, fast) >= 0.0 and all(rec["error"] <= 1e-9 for rec in fast.info["via"])
     if fast.info["solver"] == "newton":
         assert fast.info["kkt_residual"] <= 1e-7 and _limit_distance(arm, fast) >= 0.0

@@ -632,9 +632,9 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
     """Solve the hand cost through the via points by Newton's method: (x, λ_x, record, f, s), or None.
 
     :func:`planner.trajopt.hand_newton.newton` from the normalized variables and times of
-    ``guess`` (the joint-cost optimum), free times as variables, the joint limits as an
-    active set on the knots and Bézier points (:func:`_bezier_point_bounds`: the whole NLP's
-    variable bounds and Bézier rows). None (the whole NLP then solves) when it does not
+    ``guess`` (the joint-cost optimum), free times as variables; at given times the joint
+    limits as an active set on the knots and Bézier points (:func:`_bezier_point_bounds`: the
+    whole NLP's variable bounds and Bézier rows). None (the whole NLP then solves) when it does not
     converge, or when its motion leaves a bound the whole NLP imposes (a knot by more than
     the rows' tolerance, within the margin), comes within half the margin of a limit between
     the knots, or reaches v_max. Otherwise it is a KKT point of that NLP (the active bounds'
@@ -656,7 +656,11 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
         target=pb.target if kind == "position" else None,
         q_goal=end if kind == "q" else None,
         free=free,
-        bounds=_bezier_point_bounds(pb, end, bounds_),
+        # the joint limits as an active set at given times; with free times the run declines
+        # once it leaves them (an active set there reached a local optimum 2.5e-4 above the
+        # whole NLP's: iiwa7, w = 1e-4, tests/test_trajopt_hand_newton.py's weight family)
+        bounds=None if np.any(free) else _bezier_point_bounds(pb, end, bounds_),
+        limits=checked_limits(arm, pb.q0, end) if np.any(free) else None,
     )
     if found is None:
         return None
