@@ -75,7 +75,15 @@ def test_five_hand_positions_at_the_default_weight_equal_the_whole_nlp(arm, monk
     """The benchmark's case: 5 hand positions at given times, w = 1e-4, 50 knots; a limit active."""
     via = _hand_vias(arm, 5, seed=0, given=True)
     kwargs = dict(target=arm.position(QG), duration=T, knots=50, cost="hand", v_max=None, via=via)
-    _against_the_whole_nlp(arm, monkeypatch, kwargs)
+    fast, _ = _against_the_whole_nlp(arm, monkeypatch, kwargs)
+    # the active knot bound's multiplier: nonzero, of the sign of the limit its knot is on
+    lam = np.array(fast.info["multipliers"]["q"])
+    assert np.any(lam != 0.0)
+    for k, j in zip(*np.nonzero(lam), strict=True):
+        q = fast.q[k, j]
+        upper = arm.upper[j] - q <= 1e-8
+        assert upper or q - arm.lower[j] <= 1e-8
+        assert (lam[k, j] > 0) == upper
 
 
 @pytest.mark.slow

@@ -698,7 +698,12 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
         "constraint_multipliers": found["lam"].tolist(),
         "midpoint_multipliers": np.zeros((layout.intervals, layout.n)),
     }
-    return x, np.zeros(layout.size), record, f, found["s"]
+    mult = np.zeros(layout.size)  # the active knot bounds' multipliers (λ > 0 upper, < 0 lower)
+    knot_mult = mult[layout.block("q")].reshape(layout.knots, layout.n)
+    for (point, joint, side), signed in zip(found["active"], found["bound_multipliers"], strict=True):
+        if point % 3 == 0:  # a knot (the Bézier rows' multipliers are not variable bounds')
+            knot_mult[point // 3, joint] = side * signed
+    return x, mult, record, f, found["s"]
 
 
 def _bezier_point_bounds(pb: _Problem, end, bounds_) -> tuple[np.ndarray, np.ndarray]:
@@ -1085,10 +1090,14 @@ def min_jerk(
         hand position or a configuration, without a_max or j_max, is solved from that
         joint-cost optimum (at fixed times) by Newton's method on its KKT system in B-spline
         coordinates, the free times among its variables (:mod:`planner.trajopt.hand_newton`;
-        ``info["solver"]`` "newton", ``info["kkt_residual"]`` its stationarity); its answer
-        is returned only where the motion is strictly within every bound the whole NLP
-        imposes (then a KKT point of it, every bound multiplier 0; ``multipliers`` are then
-        0), else IPOPT solves the whole NLP as above. The result's
+        ``info["solver"]`` "newton", ``info["kkt_residual"]`` its stationarity). At given
+        times the joint limits are in its system as an active set on the knots and Bézier
+        points (``info["interval_limits"]`` "bezier" when an inner Bézier point's bound is
+        active), and its answer is a KKT point of the whole NLP with its Bézier rows (every
+        bound held, the active ones' multipliers of the right sign); with free times it is
+        returned only where the motion is strictly within every bound (every bound multiplier
+        0); ``info["multipliers"]`` holds the active knot bounds' multipliers, the others 0.
+        Else IPOPT solves the whole NLP as above. The result's
         ``info["via"]`` lists per via point its time t [s], ``free``, ``error`` (max_j |Δq_j|
         [rad] or the hand's distance [m]), ``rot_error`` [rad] (a pose), ``speed`` and
         ``acceleration`` (a stop), all on the exact cubic, and ``info["via_solves"]`` the
