@@ -48,6 +48,7 @@ from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
 from planner.trajopt.hand_newton import MIN_WEIGHT as NEWTON_MIN_WEIGHT
+from planner.trajopt.hand_newton import ROW_TOL as NEWTON_ROW_TOL
 from planner.trajopt.hand_newton import newton
 from planner.trajopt.nlp import HandNLP, hand_nlp, interval_excess, velocity_excess, via_layout
 from planner.trajopt.qp import qp_solvers, solve_joint_qp
@@ -631,12 +632,14 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
     """Solve the hand cost through the via points by Newton's method: (x, λ_x, record, f, s), or None.
 
     :func:`planner.trajopt.hand_newton.newton` from the normalized variables and times of
-    ``guess`` (the joint-cost optimum), free times as variables. None (the whole NLP then
-    solves) when it does not converge, or when its motion is not strictly within every
-    inequality the whole NLP imposes: the variable bounds (joint limits moved inward by the
-    margin, v_max), the rows IPOPT would add between the knots (its cubic within half the
-    margin of a limit, its velocity beyond v_max). Otherwise it is a KKT point of that NLP
-    with every inequality multiplier 0; the record's ``kkt_residual`` is its stationarity.
+    ``guess`` (the joint-cost optimum), free times as variables; at given times the joint
+    limits as an active set on the knots and Bézier points (:func:`_bezier_point_bounds`: the
+    whole NLP's variable bounds and Bézier rows). None (the whole NLP then solves) when it does not
+    converge, or when its motion leaves a bound the whole NLP imposes (a knot by more than
+    the rows' tolerance, within the margin), comes within half the margin of a limit between
+    the knots, or reaches v_max. Otherwise it is a KKT point of that NLP (the active bounds'
+    multipliers of the right sign, the others 0; ``info["interval_limits"]`` "bezier" when an
+    inner Bézier point's bound is active); the record's ``kkt_residual`` is its stationarity.
     ``prior``: the record of the solve that gave the guess (its solve and build times are
     added to the record's).
     """
@@ -653,14 +656,20 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
         target=pb.target if kind == "position" else None,
         q_goal=end if kind == "q" else None,
         free=free,
-        limits=checked_limits(arm, pb.q0, end),
+        # the joint limits as an active set at given times; with free times the run declines
+        # once it leaves them (an active set there reached a local optimum 2.5e-4 above the
+        # whole NLP's: iiwa7, w = 1e-4, tests/test_trajopt_hand_newton.py's weight family)
+        bounds=None if np.any(free) else _bezier_point_bounds(pb, end, bounds_),
+        limits=checked_limits(arm, pb.q0, end) if np.any(free) else None,
     )
     if found is None:
         return None
     lb, ub = bounds_
     fixed = lb == ub
     x = np.where(fixed, lb, found["x"])  # q0, the rests, a fixed end: rounding off their values
-    if not np.all(fixed | ((x > lb) & (x < ub))):
+    # an active bound holds to rounding (its row's residual ≤ ROW_TOL), within the margin
+    slack = np.where(np.arange(x.size) < layout.knots * layout.n, NEWTON_ROW_TOL, 0.0)
+    if not np.all(fixed | ((x > lb - slack) & (x < ub + slack))):
         return None
     near = _near_limits(layout, *checked_limits(arm, pb.q0, end), pb.q0, end)
     if interval_excess(layout, x, *near) > 0:
@@ -670,7 +679,7 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
     _, _, _, U = layout.split(x)
     f = float(found["f"])
     info.update(
-        interval_limits="knots",
+        interval_limits="bezier" if any(point % 3 for point, _, _ in found["active"]) else "knots",
         velocity_midpoints=False,
         joint_weight=pb.joint_weight,
         hand_jerk=(f - pb.joint_weight * layout.h * float(np.sum(U**2))) / pb.duration**5,
@@ -689,7 +698,27 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
         "constraint_multipliers": found["lam"].tolist(),
         "midpoint_multipliers": np.zeros((layout.intervals, layout.n)),
     }
-    return x, np.zeros(layout.size), record, f, found["s"]
+    mult = np.zeros(layout.size)  # the active knot bounds' multipliers (λ > 0 upper, < 0 lower)
+    knot_mult = mult[layout.block("q")].reshape(layout.knots, layout.n)
+    for (point, joint, side), signed in zip(found["active"], found["bound_multipliers"], strict=True):
+        if point % 3 == 0:  # a knot (the Bézier rows' multipliers are not variable bounds')
+            knot_mult[point // 3, joint] = side * signed
+    return x, mult, record, f, found["s"]
+
+
+def _bezier_point_bounds(pb: _Problem, end, bounds_) -> tuple[np.ndarray, np.ndarray]:
+    """Return the bounds (lo, hi) (3N + 1, n) [rad] on the Bézier points, in :func:`newton`'s order.
+
+    Per interval k its knot q_k (the variable bounds ``bounds_``), P1 and P2 (the Bézier-point
+    rows' :func:`planner.trajopt.transcription.bezier_bounds`); then the last knot.
+    """
+    layout = pb.layout
+    K, n = layout.knots, layout.n
+    knot_lo, knot_hi = (b[: K * n].reshape(K, n) for b in bounds_)
+    bez_lo, bez_hi = bezier_bounds(layout, pb.arm, pb.q0, end)
+    lo = np.vstack([np.stack([knot_lo[:-1], bez_lo[0], bez_lo[1]], axis=1).reshape(-1, n), knot_lo[-1:]])
+    hi = np.vstack([np.stack([knot_hi[:-1], bez_hi[0], bez_hi[1]], axis=1).reshape(-1, n), knot_hi[-1:]])
+    return lo, hi
 
 
 #: [rad] The largest change of a via configuration the tangent dZ*/ds may predict for the next
@@ -1061,10 +1090,14 @@ def min_jerk(
         hand position or a configuration, without a_max or j_max, is solved from that
         joint-cost optimum (at fixed times) by Newton's method on its KKT system in B-spline
         coordinates, the free times among its variables (:mod:`planner.trajopt.hand_newton`;
-        ``info["solver"]`` "newton", ``info["kkt_residual"]`` its stationarity); its answer
-        is returned only where the motion is strictly within every bound the whole NLP
-        imposes (then a KKT point of it, every bound multiplier 0; ``multipliers`` are then
-        0), else IPOPT solves the whole NLP as above. The result's
+        ``info["solver"]`` "newton", ``info["kkt_residual"]`` its stationarity). At given
+        times the joint limits are in its system as an active set on the knots and Bézier
+        points (``info["interval_limits"]`` "bezier" when an inner Bézier point's bound is
+        active), and its answer is a KKT point of the whole NLP with its Bézier rows (every
+        bound held, the active ones' multipliers of the right sign); with free times it is
+        returned only where the motion is strictly within every bound (every bound multiplier
+        0); ``info["multipliers"]`` holds the active knot bounds' multipliers, the others 0.
+        Else IPOPT solves the whole NLP as above. The result's
         ``info["via"]`` lists per via point its time t [s], ``free``, ``error`` (max_j |Δq_j|
         [rad] or the hand's distance [m]), ``rot_error`` [rad] (a pose), ``speed`` and
         ``acceleration`` (a stop), all on the exact cubic, and ``info["via_solves"]`` the
