@@ -1,14 +1,17 @@
-"""ArmarIK next to the stretched elbow with θ2 on its limit: the pinned failures of issue 18.
+"""ArmarIK next to the stretched elbow (θ4 = 1e-4 … 1e-3): the pinned failures of issue 18.
 
-Each configuration q (θ4 = 1e-4 or 1e-3, θ2 exactly on or 1e-12 inside its lower limit, θ3 or
-θ5 on or next to a limit) is within the limits, so T = fk(q) is reachable and q is one of its
-solutions: ``nearest(T, q)`` must not raise ``Unreachable`` and must be within the accuracy
-1e-9 + 2e-15 / sin²θ4 of q (the tolerance of tests/test_ik_nearest_global.py), and q's θ1 must
-lie in its own branch's intervals. Both the compiled and the NumPy path are checked.
+Each configuration q (θ3 or θ5 on or next to a limit, θ1 often on one) is within the limits,
+so T = fk(q) is reachable and q is one of its solutions: ``nearest(T, q)`` must not raise and
+must reproduce the pose within the accuracy 1e-9 + 2e-15 / sin²θ4 of q (the tolerance of
+tests/test_ik_nearest_global.py), and q's θ1 must lie in its own branch's intervals. Both the
+compiled and the NumPy path are checked.
 
-They fail on main (strict xfail): where δ (θ2 = γ ± δ) is small but not at the fold, θ2 is known
-to ~ε / δ from the position, and θ3, θ5 (atan2 of numbers of size sin θ4) amplify that by
-1 / sin θ4, past their widened limit tolerance (``conditioned_tol``).
+θ2 = γ ± δ is known to ~ε / sin δ from the position, and θ3, θ5 (atan2 of numbers of size
+sin θ4) divide that error by sin θ4: where δ is small but not at the fold they came out past
+their widened tolerance (``Unreachable``) or farther from q than its accuracy. With θ2 on a
+limit (``NEAREST``, failing on main) θ2 is now taken on it (``snapped_delta``) and θ3, θ5 are
+exact; with θ2 inside its range (``OPEN``) and for the one-point interval (``OWN_BRANCH``) the
+failures remain, strict xfails.
 """
 
 import math
@@ -31,8 +34,13 @@ NEAREST = {
     "far": [-H, -H, LO[2] + 0.734375 * (HI[2] - LO[2]), 1e-3, 0.0, -Q4, -Q4],
     "arm6": [H, -H, 0.0218166, 1e-3, 0.0, -Q4, -Q4],
 }
-
-LOSS = "θ3, θ5 lose ε / (δ sin θ4) next to the fold (issue 18)"
+# still open (θ2 inside its range, so not taken on a limit): θ3, θ5 ε / (sin δ sin θ4) off
+OPEN = {
+    "solver_error": [-H, 0.0, LO[2], 5e-4, 0.0, -Q4, -Q4],
+    "unreachable_theta2_inside": [H, 0.0, LO[2] + 0.71993885 * (HI[2] - LO[2]), 5e-4, 0.0, -Q4, -Q4],
+    "far_theta2_inside": [-H, 0.0, LO[2] + 0.734375 * (HI[2] - LO[2]), 1e-3, 0.0, -Q4, -Q4],
+}
+LOSS = "θ2 inside its range: θ3, θ5 still lose ε / (sin δ sin θ4) (issue 18)"
 END = "the θ5-limit end lies θ5's error / |dθ5/dθ1| ≈ 3e-12 past q's θ1: the interval is one point"
 
 
@@ -58,13 +66,21 @@ def test_own_branch_holds_q(solver):
     assert any(lo - 1e-12 <= q[0] <= hi + 1e-12 for lo, hi in ivs), ivs
 
 
-@pytest.mark.xfail(strict=True, reason=LOSS)
-@pytest.mark.parametrize("name", sorted(NEAREST))
-def test_nearest_is_q(solver, name):
-    q = np.array(NEAREST[name])
+def nearest_is_q(solver, q) -> None:
     assert np.all(q >= LO) and np.all(q <= HI)
     T = ARM.fk(q)
     s = solver.nearest(T, q)
     F = ARM.fk(s)
     assert np.abs(F[:3, 3] - T[:3, 3]).max() < 1e-9 and np.abs(F[:3, :3] - T[:3, :3]).max() < 1e-9
     assert np.linalg.norm(s - q) <= accuracy(q), (s - q).tolist()
+
+
+@pytest.mark.parametrize("name", sorted(NEAREST))
+def test_nearest_is_q(solver, name):
+    nearest_is_q(solver, np.array(NEAREST[name]))
+
+
+@pytest.mark.xfail(strict=True, reason=LOSS)
+@pytest.mark.parametrize("name", sorted(OPEN))
+def test_nearest_is_q_open(solver, name):
+    nearest_is_q(solver, np.array(OPEN[name]))

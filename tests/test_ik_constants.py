@@ -35,6 +35,7 @@ C = _c_defines()
 PAIRS = [
     ("LIMIT_TOL", closed_form.LIMIT_TOL),
     ("COND_GAIN", closed_form.COND_GAIN),
+    ("SNAP_GAIN", closed_form.SNAP_GAIN),
     ("COND_CAP", closed_form.COND_CAP),
     ("WRAP_SLACK", closed_form._WRAP_SLACK),
     ("ULP", closed_form._ULP),

@@ -83,6 +83,10 @@ _EPS = 1e-14  # slack on |cos| ≤ 1 (rounding) before a pose counts as out of r
 _TWO_PI = 2.0 * math.pi
 _WRAP_SLACK = LIMIT_TOL + COND_CAP  # θ3, θ5 are wrapped into [lower − this, lower − this + 2π)
 _ULP = 2.220446049250313e-16  # the spacing of doubles at 1.0
+# θ2 = γ ± δ is known to ~ε / sin δ from the position (δ = acos(k/r)), and θ3, θ5 divide that
+# error by sin θ4 (measured ≤ 3 ε / (sin δ sin θ4)): where θ2 is within SNAP_GAIN ε / sin δ of
+# a limit it is taken on that limit, and θ3, θ5 follow from it to ~ε / sin θ4
+SNAP_GAIN = 4.0
 
 
 def conditioned_tol(s4: float) -> float:
@@ -149,6 +153,22 @@ def _elbow(lengths, w, th1: float):
     sd = math.sqrt(max(0.0, 1.0 - cd * cd))
     return (c1, s1, vx, vy, c4, s4, math.acos(c4), math.atan2(b_, a_), math.acos(cd), band,
             a_ / rr, b_ / rr, cd, sd)  # fmt: skip
+
+
+def snapped_delta(elbow, s: int, lower, upper) -> float | None:
+    """Return δ' with θ2 = γ + σδ' on θ2's limit, where |δ' − δ| sin δ ≤ 4 ε; else None.
+
+    Branch s (σ = +1 for s = 0, −1 for s = 1) of the elbow at θ1 (see :func:`_elbow`). The
+    computed θ2 is that limit to within its own accuracy ε / sin δ [rad]: θ3 and θ5 [rad]
+    taken from the limit are exact where θ2 is on it, instead of ε / (sin δ sin θ4) off.
+    """
+    gamma, delta, sd = elbow[7], elbow[8], elbow[13]
+    sig = 1.0 if s == 0 else -1.0
+    for lim in (lower[1], upper[1]):
+        d = sig * ((lim - gamma + math.pi) % _TWO_PI - math.pi)
+        if abs(d - delta) * sd <= SNAP_GAIN * _ULP:
+            return d
+    return None
 
 
 def _forearm_and_wrist(lengths, w, R, elbow, s: int, lower, upper, d=None):
@@ -253,7 +273,8 @@ def solve_scalar(lengths, lower, upper, w, R, th1: float, *, q_ref=None, weights
             if inside:
                 out.append(clip_to_limits(q, lower, upper))
             continue
-        rest = _forearm_and_wrist(lengths, w, R, elbow, s, lower, upper)
+        d = snapped_delta(elbow, s, lower, upper)
+        rest = _forearm_and_wrist(lengths, w, R, elbow, s, lower, upper, d)
         if rest is None:
             continue
         th2, th3, th5, th6, th7 = rest
@@ -277,7 +298,8 @@ def branch_scalar(
         return None
     if upper is not None and is_fold(elbow):
         return fold_member(lengths, lower, upper, w, R, elbow, th1, s, q_ref=q_ref, weights=weights)[0]
-    th2, th3, th5, th6, th7 = _forearm_and_wrist(lengths, w, R, elbow, s, lower, None)
+    d = None if upper is None else snapped_delta(elbow, s, lower, upper)
+    th2, th3, th5, th6, th7 = _forearm_and_wrist(lengths, w, R, elbow, s, lower, None, d)
     return [th1, th2, th3, elbow[6], th5, th6, th7]
 
 
@@ -572,6 +594,7 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
     s_d = np.sqrt(1.0 - c_d * c_d)
     c2 = ex(c_g * c_d) - sig * ex(s_g * s_d)
     s2 = ex(s_g * c_d) + sig * ex(c_g * s_d)
+    th2, c2, s2 = _snap_arrays(gamma, delta, s_d, c_g, s_g, sig, th2, c2, s2, lower, upper)
     c1b, s1b, c4b, s4b = ex(c1), ex(s1), ex(c4), ex(s4)
     ux, uy, uz = c1b * c2, s1b * c2, -s2
     fx, fy, fz = (ex(vx) - lu * ux) / lf, (ex(vy) - lu * uy) / lf, (ex(wz) - lu * uz) / lf
@@ -641,6 +664,25 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
 
 
 _SCANNED = [2, 4, 5, 6]  # θ3, θ5, θ6, θ7: the limits without a closed form in θ1
+
+
+def _snap_arrays(gamma, delta, s_d, c_g, s_g, sig, th2, c2, s2, lower, upper):
+    """Return θ2 and its cos, sin (..., 2) with :func:`snapped_delta` applied to each branch."""
+    g, de, sde = (np.asarray(x)[..., None] for x in (gamma, delta, s_d))
+    dl = sig * ((lower[1] - g + math.pi) % _TWO_PI - math.pi)
+    du = sig * ((upper[1] - g + math.pi) % _TWO_PI - math.pi)
+    with np.errstate(invalid="ignore"):
+        on_lo = np.abs(dl - de) * sde <= SNAP_GAIN * _ULP
+        snap = on_lo | (np.abs(du - de) * sde <= SNAP_GAIN * _ULP)
+    if not snap.any():
+        return th2, c2, s2
+    d = np.where(on_lo, dl, du)
+    cd, sd = np.cos(d), np.sin(d)
+    cg, sg = np.asarray(c_g)[..., None], np.asarray(s_g)[..., None]
+    th2 = np.where(snap, _wrap_arr(g + sig * d, lower[1]), th2)
+    c2 = np.where(snap, cg * cd - sig * sg * sd, c2)
+    s2 = np.where(snap, sg * cd + sig * cg * sd, s2)
+    return th2, c2, s2
 
 
 def _fold_rows(lengths, lower, upper, w, R, th1, fold, q, inlim, margin) -> None:

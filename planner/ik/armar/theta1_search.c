@@ -20,6 +20,7 @@
 #define COND_CAP 1e-6
 #define WRAP_SLACK (LIMIT_TOL + COND_CAP) /* closed_form._WRAP_SLACK */
 #define ULP 2.220446049250313e-16
+#define SNAP_GAIN 4.0 /* closed_form.SNAP_GAIN */
 #define EPS 1e-14
 #define SECTIONS 33
 #define BRACKET_TOL 1e-13
@@ -137,6 +138,23 @@ static int elbow(const Pose *P, double th1, Elbow *e) {
     return 1;
 }
 
+/* closed_form.snapped_delta: e with δ replaced by d putting θ2 = γ + σd on θ2's limit where
+ * |d − δ| sin δ <= SNAP_GAIN ε (θ2's own accuracy), into f; f = e elsewhere */
+static void snap_theta2(const Pose *P, const Elbow *e, int s, Elbow *f) {
+    double sig = s == 0 ? 1.0 : -1.0;
+    *f = *e;
+    for (int k = 0; k < 2; k++) {
+        double lim = k == 0 ? P->lo[1] : P->hi[1];
+        double d = sig * (pymod(lim - e->gamma + PI, TWO_PI) - PI);
+        if (fabs(d - e->delta) * e->sd <= SNAP_GAIN * ULP) {
+            f->delta = d;
+            f->cd = cos(d);
+            f->sd = sin(d);
+            return;
+        }
+    }
+}
+
 /* closed_form._forearm_and_wrist for branch s (θ2 = γ + σδ, σ = +1 for s = 0, −1 for s = 1):
  * θ3, θ5, θ6, θ7 into q[2], q[4], q[5], q[6]; with check, 0 as soon as one of them exceeds
  * its limits. cos and sin of θ2, θ3, θ5 come from the addition formulas and the atan2
@@ -210,10 +228,12 @@ static int solve_at(const Pose *P, double th1, double (*sols)[7], const double *
             if (fold_pick(P, &e, th1, s, qr, wt, sols[n])) clip_q(P, sols[n++]);
             continue;
         }
-        double th2 = wrap(s == 0 ? e.gamma + e.delta : e.gamma - e.delta, P->lo[1]);
+        Elbow f;
+        snap_theta2(P, &e, s, &f);
+        double th2 = wrap(s == 0 ? f.gamma + f.delta : f.gamma - f.delta, P->lo[1]);
         if (th2 > P->hi[1] + LIMIT_TOL) continue;
         double *q = sols[n];
-        if (!forearm_and_wrist(P, &e, s, 1, q)) continue;
+        if (!forearm_and_wrist(P, &f, s, 1, q)) continue;
         q[0] = th1;
         q[1] = th2;
         q[3] = e.th4;
@@ -232,8 +252,10 @@ static int branch_near(const Pose *P, double th1, int s, const double *qr, const
         fold_pick(P, &e, th1, s, qr, wt, q);
         return 1;
     }
-    double th2 = wrap(s == 0 ? e.gamma + e.delta : e.gamma - e.delta, P->lo[1]);
-    forearm_and_wrist(P, &e, s, 0, q);
+    Elbow f;
+    snap_theta2(P, &e, s, &f);
+    double th2 = wrap(s == 0 ? f.gamma + f.delta : f.gamma - f.delta, P->lo[1]);
+    forearm_and_wrist(P, &f, s, 0, q);
     q[0] = th1;
     q[1] = th2;
     q[3] = e.th4;
@@ -358,8 +380,10 @@ static void evaluate_branch(const Pose *P, const Elbow *e, double th1, int s, Po
         scanned_margins(P, q, e->s4, pt->mg);
         return;
     }
+    Elbow f;
+    snap_theta2(P, e, s, &f);
     q[0] = th1;
-    q[1] = wrap(s == 0 ? e->gamma + e->delta : e->gamma - e->delta, P->lo[1]);
+    q[1] = wrap(s == 0 ? f.gamma + f.delta : f.gamma - f.delta, P->lo[1]);
     q[3] = e->th4;
     pt->exists = 1;
     pt->ok = 0;
@@ -368,7 +392,7 @@ static void evaluate_branch(const Pose *P, const Elbow *e, double th1, int s, Po
         q[2] = q[4] = q[5] = q[6] = NAN;
         return;
     }
-    forearm_and_wrist(P, e, s, 0, q);
+    forearm_and_wrist(P, &f, s, 0, q);
     pt->ok = within(P, q, ALL, 7, e->s4);
     scanned_margins(P, q, e->s4, pt->mg);
 }
