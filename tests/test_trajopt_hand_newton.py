@@ -178,17 +178,6 @@ def test_configurations_and_a_stop_with_the_hand_cost_equal_the_whole_nlp(arm, m
     assert stop["speed"] <= 1e-9 and stop["acceleration"] <= 1e-9
 
 
-def test_an_active_limit_leaves_it_to_the_whole_nlp(arm):
-    """Seed 31 at 20 knots: the optimum rests on a joint limit (Newton's unbounded answer leaves it)."""
-    qs = _configurations(3, seed=31)
-    times = T * np.arange(1, 4) / 4
-    via = [Via.hand(arm.position(q), t=t) for q, t in zip(qs, times, strict=True)]
-    kwargs = dict(target=arm.position(QG), duration=T, knots=20, cost="hand", joint_weight=1e-2, v_max=None)
-    traj = min_jerk(arm, Q0, via=via, **kwargs)
-    assert traj.info["solver"] == "ipopt" and 0.0 <= traj.info["limit_margin"] <= 1e-8
-    assert "kkt_residual" not in traj.info
-
-
 def test_an_active_velocity_bound_leaves_it_to_the_whole_nlp(arm):
     qs = _configurations(2, seed=33)
     times = T * np.arange(1, 3) / 3
@@ -329,4 +318,20 @@ def test_the_weight_family_equals_the_whole_nlp(monkeypatch, name, kind, weight,
         assert fast.info["kkt_residual"] <= 1e-7
     _whole_nlp(monkeypatch)
     whole = min_jerk(arm, q0, **kwargs)
-    assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)
+    _no_worse_than_the_whole_nlp(arm, fast, whole)
+
+
+def _no_worse_than_the_whole_nlp(arm, fast, whole):
+    """The whole NLP's cost (1e-6 relative), or below it: a lower local optimum, feasible.
+
+    With joint limits active Newton's active set may end at a lower optimum than IPOPT's
+    (with free times it did: armar7, seed 0, w = 1e-4, 3.8e-4 below, and IPOPT at Newton's
+    times too; and a higher one, iiwa7, seed 1, 2.5e-4 above, so with free times the active
+    set is not used); a lower one is held to the limits by dense sampling and the via points.
+    """
+    assert fast.info["cost"] <= whole.info["cost"] * (1 + 1e-6)
+    if fast.info["cost"] < whole.info["cost"] * (1 - 1e-6):
+        q = fast.at(np.linspace(0.0, fast.duration, 2001))[0]
+        assert np.all(q >= arm.lower) and np.all(q <= arm.upper)
+        assert all(rec["error"] <= 1e-9 for rec in fast.info["via"])
+        assert fast.info["target_error"] <= 1e-9
