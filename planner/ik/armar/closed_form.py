@@ -61,6 +61,7 @@ __all__ = [
     "is_fold",
     "pair_margin",
     "scanned_margin",
+    "snapped_delta",
     "solve_arrays",
     "solve_scalar",
     "stretch_gap",
