@@ -12,19 +12,13 @@ import sys
 
 import numpy as np
 import pytest
+from test_trajopt_hand_newton import Q0, QG, T, arm  # noqa: F401 (the ARMAR fixture)
 
-import planner as pl
 from planner.trajopt import Via, min_jerk
 
+# ruff: noqa: F811 (`arm`, the fixture imported above, is every function's first argument)
+
 MIN_JERK = sys.modules["planner.trajopt.min_jerk"]
-Q0 = np.array([0.2, 0.3, -0.5, 1.2, 1.0, 0.1, 0.0])
-QG = np.array([0.5, 0.1, -0.8, 0.9, 1.5, -0.1, 0.2])
-T = 2.0
-
-
-@pytest.fixture(scope="module")
-def arm():
-    return pl.robots.armar7()
 
 
 def _hand_vias(arm, m: int, seed: int, given: bool) -> list[Via]:
