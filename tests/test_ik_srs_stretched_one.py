@@ -168,3 +168,36 @@ KNOWN_MISSES = [
 def test_known_misses_on_limits(arms, case):
     """Farther than known: nearest 4.350 from q_ref, q at 3.961."""
     _check(arms, KNOWN_MISSES[case])
+
+
+# srs7's held-out run, outside this family: other_srs with the shoulder triple aligned (θ2 ≈ 0),
+# the elbow 0.2 rad from stretched and a joint on its limit (θ6 = 1.9 or θ1 = 2.9); nearest
+# answered 1.271, 5.027 and 3.495 from q_ref where q is at 1.003, 4.579 and 0.531
+ALIGNED_NOT_STRETCHED = [
+    ("other", [-0.6822723753909739, 0.0, -0.21422724901487356, -5.508856825567854e-07, -1.1012264594567718,
+               1.9, 1.6849871815991455],
+     [-1.2041775578344152, 0.5283487153890308, -0.12894442275004567, 0.08833493507619578,
+      -0.46277055227434516, 1.8786705214730242, 1.859689568962128]),
+    ("other", [2.9, 4.867320837997605e-08, 1.1657795890859224, -6.919191108027354e-12, 0.6988564659110441,
+               1.9, 0.13514132116414324],
+     [1.3286845820500828, -1.7030084343804524, 0.9076896847012872, 1.309132190362447, 0.7763471283679917,
+      -1.3614673390459673, 1.915509660484338]),
+    ("other", [2.9, -2.912907773029355e-11, 0.5695540327025359, -6.876051906866972e-09, 2.2,
+               -0.7903711074402117, 2.3605916739480333],
+     [2.6808027226891804, -0.1553112363005554, 0.7170313397481232, -0.017541362478253775, 1.865772536964041,
+      -0.9875122192116863, 2.1670076155652427]),
+]  # fmt: skip
+
+
+@pytest.mark.xfail(strict=True, reason="open: other_srs, shoulder aligned with a joint on its limit")
+@pytest.mark.parametrize("case", range(len(ALIGNED_NOT_STRETCHED)))
+def test_aligned_not_stretched_known_misses(arms, case):
+    """nearest(fk(q), q_ref) no farther from q_ref than q: open (issue 18 family 2 on other_srs)."""
+    digits, q, q_ref = ALIGNED_NOT_STRETCHED[case]
+    arm, ik = arms(digits)
+    q = np.clip(np.array(q), arm.lower, arm.upper)
+    q_ref = np.array(q_ref)
+    T = arm.fk(q)
+    qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
