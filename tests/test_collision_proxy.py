@@ -370,7 +370,7 @@ def contact_counts(arm):
     return n_self, n_world, pair_max
 
 
-@pytest.mark.parametrize("which", ["fitted", "seeded"])
+@pytest.mark.parametrize("which", ["fitted", pytest.param("seeded", marks=pytest.mark.slow)])
 def test_no_self_pair_is_always_in_contact(which, request):
     arm = request.getfixturevalue(which)
     n_self, n_world, pair_max = contact_counts(arm)

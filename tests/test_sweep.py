@@ -327,7 +327,12 @@ def _temporary(out) -> list[str]:
     return [f for d in folders if d.is_dir() for f in os.listdir(d) if f.startswith(".tmp-")]
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=lambda s: s.name)
+@pytest.mark.parametrize(
+    "sig",
+    # SIGINT takes the road SIGTERM takes (the handler raises SIGINT in turn): slow-only
+    [pytest.param(signal.SIGINT, marks=pytest.mark.slow), signal.SIGTERM, signal.SIGKILL],
+    ids=lambda s: s.name,
+)
 def test_an_interrupted_sweep_resumes_to_the_same_table(reference, tmp_path, sig):
     """Stopped after two chunks of three rows, then run again: only the missing cases are computed.
 
