@@ -393,7 +393,15 @@ STRETCHED_WRIST_ALIGNED = {
 def test_stretched_wrist_aligned(rounded, name):
     """nearest(fk(q), q_ref) is no farther from q_ref than q (q clipped into the rounded limits)."""
     digits, q, q_ref = STRETCHED_WRIST_ALIGNED[name]
-    arm, ik = rounded(digits)
+    assert_no_farther_than_q(*rounded(digits), q, q_ref)
+
+
+def assert_no_farther_than_q(arm, ik, q, q_ref) -> None:
+    """nearest(fk(q), q_ref) reproduces the pose within the limits, no farther from q_ref than q.
+
+    q is clipped into the arm's limits first (a rounded URDF's limits are rounded too); the
+    allowance is :func:`slack` (how far the answer's own pose error lets it move) + 1e-9.
+    """
     q = np.clip(np.array(q), arm.lower, arm.upper)
     q_ref = np.array(q_ref)
     T = arm.fk(q)

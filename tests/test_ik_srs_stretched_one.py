@@ -19,7 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_ik_srs import other_srs
 from test_ik_srs_family import _family_optimum
-from test_ik_srs_rounded import iiwa_urdf, in_limits, pose_error, slack
+from test_ik_srs_rounded import assert_no_farther_than_q, iiwa_urdf, in_limits, pose_error, slack
 
 import planner as pl
 from planner.ik.srs import SrsIK
@@ -144,13 +144,7 @@ HELD_OUT = [
 def test_held_out_stretched_one_aligned(arms, case):
     """nearest(fk(q), q_ref) is no farther from q_ref than q (q clipped into the limits)."""
     digits, q, q_ref = HELD_OUT[case]
-    arm, ik = arms(digits)
-    q = np.clip(np.array(q), arm.lower, arm.upper)
-    q_ref = np.array(q_ref)
-    T = arm.fk(q)
-    qn = ik.nearest(T, q_ref)
-    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
-    assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
+    assert_no_farther_than_q(*arms(digits), q, q_ref)
 
 
 # found by the slow variant before its joints were kept 1 % off their limits: θ1 and θ2 on
@@ -194,10 +188,4 @@ ALIGNED_NOT_STRETCHED = [
 def test_aligned_not_stretched_known_misses(arms, case):
     """nearest(fk(q), q_ref) no farther from q_ref than q: open (issue 18 family 2 on other_srs)."""
     digits, q, q_ref = ALIGNED_NOT_STRETCHED[case]
-    arm, ik = arms(digits)
-    q = np.clip(np.array(q), arm.lower, arm.upper)
-    q_ref = np.array(q_ref)
-    T = arm.fk(q)
-    qn = ik.nearest(T, q_ref)
-    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
-    assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
+    assert_no_farther_than_q(*arms(digits), q, q_ref)
