@@ -22,7 +22,7 @@ import pytest
 from conftest import derandomized
 from hypothesis import given
 from hypothesis import strategies as st
-from test_ik_srs_rounded import iiwa_urdf
+from test_ik_srs_rounded import iiwa_urdf, pose_error
 
 import planner as pl
 from planner.errors import NotConverged
@@ -53,11 +53,6 @@ def rounded(tmp_path_factory):
         return _ARMS[key]
 
     return make
-
-
-def pose_error(arm, q, T) -> float:
-    F = arm.fk(q)
-    return max(float(np.linalg.norm(F[:3, 3] - T[:3, 3])), float(np.abs(F[:3, :3] - T[:3, :3]).max()))
 
 
 def assert_verified(arm, ik, T, s):
