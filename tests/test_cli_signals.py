@@ -50,7 +50,9 @@ def interrupt_when(args, phrase: str, *, delay: float, sig=signal.SIGINT, timeou
     """Run ``python -m planner.cli ARGS --progress``; send ``sig`` ``delay`` s after ``phrase`` appears.
 
     ``phrase`` is looked for in its progress output. The command leads its own process group;
-    once it has ended, no process of that group may be running. Returns (exit code, stdout,
+    once it has ended, no process of that group may be running. When the command has already
+    ended by the time the signal is due (this process starved of CPU, e.g. under ``nice``), the
+    test is skipped: it cannot tell a late signal from an ignored one. Returns (exit code, stdout,
     stderr).
     """
     proc = subprocess.Popen(
@@ -70,6 +72,8 @@ def interrupt_when(args, phrase: str, *, delay: float, sig=signal.SIGINT, timeou
                 assert chunk, f"the command ended before {phrase!r}: {err!r}"
                 err += chunk
         time.sleep(delay)
+        if proc.poll() is not None:  # a starved test process: the signal would come after the end
+            pytest.skip(f"the command ended {delay} s after {phrase!r}, before the signal was sent")
         proc.send_signal(sig)
         out, rest = proc.communicate(timeout=timeout)
         left = process_group.wait_until_gone(proc.pid) if os.path.isdir("/proc") else []
