@@ -5,10 +5,15 @@ and the compiled kernels (1–3 s). A SIGINT, SIGTERM or SIGHUP that arrives bef
 :class:`planner.cli` installs its own handlers ends the process here with the same one line
 (``planner: interrupted (SIGTERM)``) and exit code 128 + the signal's number that the command
 gives later: nothing has been written yet, so there is nothing to clean up.
+
+Before NumPy loads, the command takes one BLAS thread unless the user chose a count
+(:mod:`planner._threads`).
 """
 
 import os
 import signal
+
+from planner._threads import default_one_blas_thread
 
 #: The signals that stop the command (those the platform has).
 STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
@@ -40,6 +45,7 @@ def main() -> int:
     killed the process with no line and a negative status, as if the finished run had failed.
     """
     install()
+    default_one_blas_thread()
     from planner.cli import main as run
 
     try:

@@ -8,6 +8,10 @@ import importlib.metadata
 import math
 import os
 
+from planner._threads import default_one_blas_thread
+
+default_one_blas_thread()  # before NumPy loads its BLAS: one thread, as the command takes
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
