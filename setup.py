@@ -16,6 +16,7 @@ their Python implementations (with a warning).
 """
 
 import hashlib
+import platform
 
 from setuptools import Extension, setup
 
@@ -31,9 +32,14 @@ KERNELS = {
 }
 
 
-def kernel(source: str, flags: str) -> Extension:
+# Kernels built a second time, under another name, for x86-64 CPUs with AVX2: the loader takes
+# that build where the CPU runs it (planner/collision/distance.py, builds); flags as its loader's.
+AVX2_BUILDS = {"planner/collision/distance.c": ("distance_avx2", "-O3 -mavx2 -ffp-contract=off")}
+
+
+def kernel(source: str, flags: str, name: str | None = None) -> Extension:
     folder, file = source.rsplit("/", 1)
-    name = file[: -len(".c")]
+    name = name or file[: -len(".c")]
     with open(source, "rb") as fh:
         digest = hashlib.sha256(fh.read()).hexdigest()
     return Extension(
@@ -48,4 +54,7 @@ def kernel(source: str, flags: str) -> Extension:
     )
 
 
-setup(ext_modules=[kernel(source, flags) for source, flags in KERNELS.items()])
+extensions = [kernel(source, flags) for source, flags in KERNELS.items()]
+if platform.machine().lower() in ("x86_64", "amd64"):
+    extensions += [kernel(source, flags, name) for source, (name, flags) in AVX2_BUILDS.items()]
+setup(ext_modules=extensions)

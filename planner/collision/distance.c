@@ -1760,3 +1760,29 @@ void cd_screen_batch(const Model *m, int M, const double *Q, double margin, sign
         status[k] = (signed char)screen(m, &w, margin, NULL, NULL, NULL);
     }
 }
+
+/* -- which build runs: the loader's choice between this file's two builds --------------------- */
+
+/* 1 when this CPU and its operating system run AVX2 code (x86-64 only; 0 elsewhere): the loader
+   (distance.py, library) then takes the build with -mavx2 -ffp-contract=off, whose results are
+   bit for bit this build's (the same IEEE operations in the same order: wider encodings, no
+   fused multiply-add). */
+int cd_cpu_avx2(void)
+{
+#if defined(__x86_64__) && defined(__GNUC__)
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2") ? 1 : 0;
+#else
+    return 0;
+#endif
+}
+
+/* 1 when this library was compiled for AVX2 (the build the loader takes on such CPUs), else 0. */
+int cd_built_avx2(void)
+{
+#ifdef __AVX2__
+    return 1;
+#else
+    return 0;
+#endif
+}

@@ -57,7 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner._checks import MAX_MAGNITUDE
-from planner._native import compile_enabled, load_library
+from planner._native import compile_enabled, compile_library, load_library, packaged_library
 from planner.collision.shapes import Shape
 from planner.errors import InvalidInput
 
@@ -78,11 +78,19 @@ __all__ = [
     "screen",
     "gjk",
     "library",
+    "builds",
+    "AVX2_FLAGS",
 ]
 
 SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "distance.c")
 _FLAGS = "-O3 -fno-math-errno -fPIC -shared"
-_LIBRARY: list = []  # [] before the first attempt, then [CDLL or None]
+_BUILDS: dict = {}  # {} before the first attempt, then {"generic": CDLL or None, "avx2": CDLL or None}
+
+#: The second build of the kernel, taken where the CPU runs AVX2 (x86-64): wider encodings of the
+#: same operations, never contracted into fused multiply-adds (so its results are bit for bit
+#: the generic build's).
+AVX2_FLAGS = "-mavx2 -ffp-contract=off"
+AVX2_NAME = "distance_avx2"
 
 #: The codes of the solid kinds in the kernel.
 KIND_CODES = {"box": 0, "sphere": 1, "cylinder": 2, "capsule": 3, "hull": 4}
@@ -945,26 +953,62 @@ def screen(layout: Layout, q: np.ndarray, margin: float) -> tuple[int, np.ndarra
 # -- the compiled kernel ------------------------------------------------------------------------
 
 
-def library():
-    """Return the loaded kernel (argument types set), or None (no compiler, PLANNER_COMPILE=0)."""
-    if not _LIBRARY:
+def _typed(lib):
+    """Set the argument and result types of the kernel's functions; return the library."""
+    ptr, i32, dbl = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+    lib.cd_work_size.argtypes = [ptr]
+    lib.cd_work_size.restype = i32
+    lib.cd_distances.argtypes = [ptr, ptr, i32, ptr, ptr, ptr, ptr]
+    lib.cd_distances.restype = i32
+    lib.cd_signed_distances.argtypes = [ptr, ptr]
+    lib.cd_signed_distances.restype = i32
+    lib.cd_pair_minima.argtypes = [ptr, ptr, dbl, ptr, ptr]
+    lib.cd_pair_minima.restype = i32
+    lib.cd_screen.argtypes = [ptr, ptr, dbl, ptr, ptr, ptr, ptr]
+    lib.cd_screen.restype = i32
+    lib.cd_screen_batch.argtypes = [ptr, i32, ptr, dbl, ptr, ptr]
+    lib.cd_screen_batch.restype = None
+    lib.cd_cpu_avx2.restype = i32
+    lib.cd_built_avx2.restype = i32
+    return lib
+
+
+def _avx2_build():
+    """Load the kernel built with :data:`AVX2_FLAGS` (with the package, else now); None when it fails."""
+    flags = f"{_FLAGS} {AVX2_FLAGS}"
+    path = packaged_library(SOURCE, AVX2_NAME) or compile_library(SOURCE, AVX2_NAME, flags=flags)
+    if path is None:
+        return None
+    try:
+        return _typed(ctypes.CDLL(path))
+    except (OSError, AttributeError):
+        return None
+
+
+def builds() -> dict:
+    """Return the kernel's builds: ``{"generic": CDLL or None, "avx2": CDLL or None}``.
+
+    ``generic``: ``distance.c`` built for the machine's baseline (x86-64: SSE2); ``avx2``: the same
+    source built with :data:`AVX2_FLAGS`, only where the CPU runs AVX2 (``cd_cpu_avx2``) and the
+    build succeeds. The two give the same d, J and minimizers bit for bit (the same IEEE
+    operations in the same order: no fused multiply-add); the AVX2 one takes fewer instructions.
+    Both None without a compiler and a packaged build, or with ``PLANNER_COMPILE=0``.
+    """
+    if not _BUILDS:
         lib = load_library(SOURCE, "distance", flags=_FLAGS, what="the proxy distances of CollisionModel")
-        if lib is not None:
-            ptr, i32, dbl = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
-            lib.cd_work_size.argtypes = [ptr]
-            lib.cd_work_size.restype = i32
-            lib.cd_distances.argtypes = [ptr, ptr, i32, ptr, ptr, ptr, ptr]
-            lib.cd_distances.restype = i32
-            lib.cd_signed_distances.argtypes = [ptr, ptr]
-            lib.cd_signed_distances.restype = i32
-            lib.cd_pair_minima.argtypes = [ptr, ptr, dbl, ptr, ptr]
-            lib.cd_pair_minima.restype = i32
-            lib.cd_screen.argtypes = [ptr, ptr, dbl, ptr, ptr, ptr, ptr]
-            lib.cd_screen.restype = i32
-            lib.cd_screen_batch.argtypes = [ptr, i32, ptr, dbl, ptr, ptr]
-            lib.cd_screen_batch.restype = None
-        _LIBRARY.append(lib)
-    return _LIBRARY[0] if compile_enabled() else None
+        generic = None if lib is None else _typed(lib)
+        _BUILDS["generic"] = generic
+        _BUILDS["avx2"] = _avx2_build() if generic is not None and generic.cd_cpu_avx2() else None
+    return dict(_BUILDS) if compile_enabled() else {"generic": None, "avx2": None}
+
+
+def library():
+    """Return the loaded kernel (argument types set), or None (no compiler, PLANNER_COMPILE=0).
+
+    The AVX2 build where the CPU runs it, else the generic one (:func:`builds`).
+    """
+    found = builds()
+    return found["avx2"] or found["generic"]
 
 
 class Kernel:

@@ -1,0 +1,80 @@
+"""The kernel's two builds (generic x86-64 and AVX2) give the same results bit for bit.
+
+The loader takes the AVX2 build of ``distance.c`` where the CPU runs it; its results must be
+those of the generic build exactly: d, J and the minimizers of ``signed_distances`` (random
+configurations and a motion, which takes the warm-start path; clipped and not), every proxy
+row of ``proxy_distances`` and the ``in_collision`` screen. The truth is the other build's
+output on the same inputs (two libraries compiled from one source with different flags).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_collision_distance import _mixed_scene, configurations, model, panda, spherized, with_proxy
+
+from planner.collision import distance
+from planner.collision.model import CollisionModel
+
+
+def _both():
+    found = distance.builds()
+    if found["generic"] is None:
+        pytest.skip("no C compiler and no packaged kernel: the kernel runs its NumPy reference")
+    if found["avx2"] is None:
+        pytest.skip("this CPU does not run AVX2 (or the AVX2 build failed): only the generic build runs here")
+    return found["generic"], found["avx2"]
+
+
+def _motion(arm, count: int, seed: int) -> np.ndarray:
+    """Return about count configurations along straight segments, steps ≤ 0.05 rad (the warm-start path)."""
+    rng = np.random.default_rng(seed)
+    ends = rng.uniform(arm.lower, arm.upper, size=(count // 50 + 1, arm.n))
+    t = np.linspace(0.0, 1.0, 50, endpoint=False)[:, None]
+    return np.vstack([a + t * (b - a) for a, b in zip(ends[:-1], ends[1:], strict=True)])
+
+
+def _same(cm: CollisionModel, Q: np.ndarray, fars) -> None:
+    generic, avx2 = _both()
+    assert generic.cd_built_avx2() == 0 and avx2.cd_built_avx2() == 1
+    layout = cm.kernel.layout
+    for far in fars:
+        a, b = distance.Kernel(layout, generic), distance.Kernel(layout, avx2)
+        for q in Q:
+            da, Ja, ia = a.exact_distances(q, far, index=True)
+            db, Jb, ib = b.exact_distances(q, far, index=True)
+            assert da.tobytes() == db.tobytes()  # bit for bit (signed zeros and NaNs included)
+            assert Ja.tobytes() == Jb.tobytes()
+            np.testing.assert_array_equal(ia, ib)
+
+
+def test_avx2_build_equals_the_generic_build_on_a_shelf():
+    cm = model("bookshelf_thin_panda", "own")
+    _same(cm, configurations(cm.arm, 1000, 21), (np.inf,))
+    _same(cm, configurations(cm.arm, 200, 22), (0.3,))
+    _same(cm, _motion(cm.arm, 500, 23), (np.inf, 0.05))
+
+
+def test_avx2_build_equals_the_generic_build_on_every_solid_kind():
+    cm = CollisionModel(with_proxy(panda(), spherized()), _mixed_scene(), margin=0.01)
+    Q = configurations(cm.arm, 300, 24)
+    _same(cm, Q, (np.inf, 0.3))
+    generic, avx2 = _both()
+    a, b = distance.Kernel(cm.kernel.layout, generic), distance.Kernel(cm.kernel.layout, avx2)
+    for q in Q[:50]:
+        (da, Ja), (db, Jb) = a.distances(q), b.distances(q)
+        assert da.tobytes() == db.tobytes() and Ja.tobytes() == Jb.tobytes()
+        assert np.array_equal(a.minima(q), b.minima(q))
+    np.testing.assert_array_equal(a.screen_batch(Q, 0.01), b.screen_batch(Q, 0.01))
+
+
+def test_the_loader_takes_the_avx2_build_where_the_cpu_runs_it():
+    found = distance.builds()
+    lib = distance.library()
+    if found["generic"] is None:
+        assert lib is None
+        return
+    if found["generic"].cd_cpu_avx2():
+        assert lib is found["avx2"] and lib.cd_built_avx2() == 1
+    else:
+        assert found["avx2"] is None and lib is found["generic"] and lib.cd_built_avx2() == 0
