@@ -23,6 +23,9 @@
 #ifdef __SSE2__
 #include <emmintrin.h>
 #endif
+#ifdef __AVX2__
+#include <immintrin.h>
+#endif
 
 #define MAX_MAGNITUDE 1e6 /* a joint value beyond this is refused (planner._checks) */
 #define PROOF_TOL 1e-6    /* [m] a witness point proves contact when its distance < margin − this */
@@ -1114,8 +1117,9 @@ static inline void finish(const Model *m, Work *w, const Call *c, int r, int e, 
 /* Supporting-plane bounds of one body's spheres (c_i, r_i), i < na, against K objects side by
    side, in single precision: b_ki = a_k + g_k·c_i − r_i, stored at bound[i K + k], with per
    object the least bound least[k] and the first sphere attaining it arg[k]. The spheres come as
-   sp[20 i …] = (x ×4, y ×4, z ×4, r ×4, i ×4); the objects four at a time in SSE2 registers where
-   the compiler has them (x86-64 always does; the plain loop is the same arithmetic). K is a
+   sp[20 i …] = (x ×4, y ×4, z ×4, r ×4, i ×4); the objects eight at a time in AVX2 registers
+   (the AVX2 build), then four at a time in SSE2 registers where the compiler has them (x86-64
+   always does; the plain loop is the same arithmetic: each lane rounds as it does). K is a
    multiple of 4. The bounds only choose which rows are evaluated in double precision (world_run
    allows for their rounding: plane_margin). */
 static __attribute__((noinline)) void plane_bounds(int na, int K, const float *restrict sp, const float *restrict a,
@@ -1123,8 +1127,27 @@ static __attribute__((noinline)) void plane_bounds(int na, int K, const float *r
                                                    const float *restrict gz, float *restrict bound,
                                                    float *restrict least, float *restrict arg)
 {
+    int k = 0;
+#ifdef __AVX2__
+    for (; k + 7 < K; k += 8) { /* eight objects per register: each lane the same operations */
+        __m256 A = _mm256_loadu_ps(a + k), X = _mm256_loadu_ps(gx + k), Y = _mm256_loadu_ps(gy + k);
+        __m256 Z = _mm256_loadu_ps(gz + k), lo = _mm256_set1_ps(INFINITY), at = _mm256_setzero_ps();
+        for (int i = 0; i < na; i++) {
+            const float *t = sp + 20 * i;
+            __m256 cx = _mm256_broadcast_ss(t), cy = _mm256_broadcast_ss(t + 4), cz = _mm256_broadcast_ss(t + 8);
+            __m256 v = _mm256_add_ps(_mm256_add_ps(A, _mm256_mul_ps(X, cx)), _mm256_mul_ps(Y, cy));
+            v = _mm256_sub_ps(_mm256_add_ps(v, _mm256_mul_ps(Z, cz)), _mm256_broadcast_ss(t + 12));
+            __m256 less = _mm256_cmp_ps(v, lo, _CMP_LT_OQ);
+            _mm256_storeu_ps(bound + (long)i * K + k, v);
+            at = _mm256_blendv_ps(at, _mm256_broadcast_ss(t + 16), less);
+            lo = _mm256_min_ps(v, lo);
+        }
+        _mm256_storeu_ps(least + k, lo);
+        _mm256_storeu_ps(arg + k, at);
+    }
+#endif
 #ifdef __SSE2__
-    for (int k = 0; k < K; k += 4) {
+    for (; k < K; k += 4) {
         __m128 A = _mm_loadu_ps(a + k), X = _mm_loadu_ps(gx + k), Y = _mm_loadu_ps(gy + k);
         __m128 Z = _mm_loadu_ps(gz + k), lo = _mm_set1_ps(INFINITY), at = _mm_setzero_ps();
         for (int i = 0; i < na; i++) {
@@ -1140,7 +1163,7 @@ static __attribute__((noinline)) void plane_bounds(int na, int K, const float *r
         _mm_storeu_ps(arg + k, at);
     }
 #else
-    for (int k = 0; k < K; k++) {
+    for (; k < K; k++) {
         float lo = INFINITY, at = 0.0f;
         for (int i = 0; i < na; i++) {
             const float *t = sp + 20 * i;
@@ -1159,8 +1182,18 @@ static __attribute__((noinline)) void plane_bounds(int na, int K, const float *r
 static __attribute__((noinline)) void bound_hits(int na, int K, const float *restrict bound, const float *restrict thr,
                                                  int *restrict hit)
 {
+    int k = 0;
+#ifdef __AVX2__
+    for (; k + 7 < K; k += 8) {
+        __m256 t = _mm256_loadu_ps(thr + k);
+        __m256i count = _mm256_setzero_si256();
+        for (int i = 0; i < na; i++)
+            count = _mm256_sub_epi32(count, _mm256_castps_si256(_mm256_cmp_ps(_mm256_loadu_ps(bound + (long)i * K + k), t, _CMP_LE_OQ)));
+        _mm256_storeu_si256((__m256i *)(hit + k), count);
+    }
+#endif
 #ifdef __SSE2__
-    for (int k = 0; k < K; k += 4) {
+    for (; k < K; k += 4) {
         __m128 t = _mm_loadu_ps(thr + k);
         __m128i count = _mm_setzero_si128(); /* a lane's mask is −1 where the bound is ≤ thr */
         for (int i = 0; i < na; i++)
@@ -1168,7 +1201,7 @@ static __attribute__((noinline)) void bound_hits(int na, int K, const float *res
         _mm_storeu_si128((__m128i *)(hit + k), count);
     }
 #else
-    for (int k = 0; k < K; k++) {
+    for (; k < K; k++) {
         hit[k] = 0;
         for (int i = 0; i < na; i++)
             hit[k] += bound[(long)i * K + k] <= thr[k];
