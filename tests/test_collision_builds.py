@@ -5,15 +5,29 @@ those of the generic build exactly: d, J and the minimizers of ``signed_distance
 configurations and a motion, which takes the warm-start path; clipped and not), every proxy
 row of ``proxy_distances`` and the ``in_collision`` screen. The truth is the other build's
 output on the same inputs (two libraries compiled from one source with different flags).
+
+The AVX2 build evaluates the boxes and cylinders of a body's world pairs in lanes (four
+objects per register); scenes of boxes only, cylinders only, both, and both with allowed pairs
+that leave gaps in a body's objects (so a run's solids are not consecutive) check those rows
+against the minima of every ``proxy_distances`` row, bit for bit, with whichever build loads.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_collision_distance import _mixed_scene, configurations, model, panda, spherized, with_proxy
+from test_collision_distance import (
+    _mixed_scene,
+    _random_pose,
+    configurations,
+    model,
+    panda,
+    spherized,
+    with_proxy,
+)
+from test_collision_signed_distances import _check_minima
 
-from planner.collision import distance
+from planner.collision import Scene, SceneObject, Shape, distance
 from planner.collision.model import CollisionModel
 
 
@@ -78,3 +92,34 @@ def test_the_loader_takes_the_avx2_build_where_the_cpu_runs_it():
         assert lib is found["avx2"] and lib.cd_built_avx2() == 1
     else:
         assert found["avx2"] is None and lib is found["generic"] and lib.cd_built_avx2() == 0
+
+
+def _lane_scene(kinds: str, seed: int, *, gaps: bool) -> Scene:
+    """Ten boxes and/or cylinders about the Panda (some through it), optionally with allowed pairs."""
+    rng = np.random.default_rng(seed)
+    objects = []
+    for i in range(10):
+        T = _random_pose(rng)
+        T[:3, 3] = rng.uniform([-0.6, -0.6, 0.0], [0.6, 0.6, 1.0])
+        kind = kinds[i % len(kinds)]
+        size = rng.uniform(0.02, 0.4, 3)
+        shape = Shape.box(*size, pose=T) if kind == "b" else Shape.cylinder(size[0] / 2, size[1], pose=T)
+        objects.append(SceneObject(f"o{i}", (shape,)))
+    links = [b.name for b in panda().geometry.bodies]
+    allowed = [(links[j], f"o{i}") for j in range(0, len(links), 2) for i in (2, 3, 7)] if gaps else []
+    return Scene(objects, allowed=allowed)
+
+
+@pytest.mark.parametrize(("kinds", "gaps"), [("b", False), ("c", False), ("bcc", False), ("bc", True)])
+def test_rows_of_boxes_and_cylinders_side_by_side_are_the_proxy_minima(kinds, gaps):
+    cm = CollisionModel(panda(), _lane_scene(kinds, 31 + len(kinds), gaps=gaps))
+    world = {}
+    for pair in cm.pairs:
+        if pair.kind == "world":
+            world.setdefault(pair.a, []).append(pair.b)
+    # with gaps some body's objects skip one (its run's solids are not consecutive)
+    assert gaps == any(np.any(np.diff(objs) > 1) for objs in world.values())
+    Q = configurations(cm.arm, 25, 41)
+    near = [q for q in configurations(cm.arm, 400, 42) if cm.signed_distances(q)[0].min() < 0.0]
+    assert len(near) >= 5  # penetrating configurations: the inside branches
+    _check_minima(cm, np.vstack([Q, near[:10]]))

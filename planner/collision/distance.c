@@ -17,6 +17,12 @@
  * cd_signed_distances takes the world pairs of one body together (world_run): the objects side
  * by side, two per SSE2 register (x86-64's baseline; a plain loop elsewhere), and the Jacobian
  * rows of its minimizers from the joints' screws, two rows at a time.
+ *
+ * The file is built twice on x86-64: for the baseline (SSE2) and with -mavx2 -ffp-contract=off
+ * (the loader takes that one where the CPU runs AVX2: cd_cpu_avx2). The AVX2 build widens the
+ * single-precision bounds to eight objects per register and evaluates boxes and cylinders in
+ * lanes of four; every double-precision value is the same IEEE operation in the same order as
+ * in the baseline build (no fused multiply-add), so the two builds agree bit for bit.
  */
 #include <math.h>
 #include <string.h>
@@ -110,6 +116,10 @@ typedef struct {
     double *rows;    /* 6 × (E + 2): a run's Jacobian rows, the points and normals (world_run) */
     double *screw;   /* 18 n: the joints' screws in the base frame (screws), then each component twice */
     float *cf;       /* 4 S: the sphere centres x, y, z and radii in single precision (self_minimum) */
+    double *tab;     /* 16 × K: the world solids' poses (12) and dims (3) component by component,
+                        tab[c K + k], and 1 for a box (the lanes of world_run) */
+    double *lane;    /* 22 × (E + 8): a run's points, φ and base-frame gradients (world_run), and
+                        a gathered table when its solids are not consecutive */
     int n;           /* the joints */
 } Work;
 
@@ -126,7 +136,8 @@ int cd_work_size(const Model *m)
     int n = m->n, S = m->n_spheres, K = m->n_solids, C = m->n_clouds;
     int U = m->n_supports, most = cd_most(m);
     return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C +
-           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 8 + 18 * n + 2 * S;
+           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 8 + 18 * n + 2 * S +
+           16 * K + 22 * (m->n_exact + 8);
 }
 
 static Work layout(const Model *m, double *buf)
@@ -157,6 +168,8 @@ static Work layout(const Model *m, double *buf)
     w.rows = w.run + (8 + 5) * (m->n_exact + 2) + 10 * S + 8 + cd_most(m) * (m->n_exact + 2);
     w.screw = w.rows + 6 * (m->n_exact + 2);
     w.cf = (float *)(w.screw + 18 * n);
+    w.tab = (double *)(w.cf + 4 * S);
+    w.lane = w.tab + 16 * K;
     w.n = n;
     return w;
 }
@@ -1221,6 +1234,114 @@ static inline double plane_margin(double a, const double *g, double cmax, double
     return 0x1p-20 * (fabs(a) + (fabs(g[0]) + fabs(g[1]) + fabs(g[2])) * cmax + rmax);
 }
 
+/* The world solids' table (Work.tab): pose and dims of solid k at tab[c K + k], c < 15, and
+   tab[15 K + k] = 1 for a box (0 otherwise), for the lanes of world_run. */
+static void solid_table(const Model *m, Work *w)
+{
+    int K = m->n_solids;
+    for (int k = 0; k < K; k++) {
+        const double *T = m->solid_pose + 12 * k, *h = m->solid_dims + 3 * k;
+        for (int c = 0; c < 12; c++)
+            w->tab[c * K + k] = T[c];
+        for (int c = 0; c < 3; c++)
+            w->tab[(12 + c) * K + k] = h[c];
+        w->tab[15 * K + k] = m->solid_kind[k] == BOX ? 1.0 : 0.0;
+    }
+}
+
+/* GCC vectorizes a loop of selects only when it may compute both sides of each (with
+   -fno-trapping-math: the operations not taken may raise floating-point flags, which nothing
+   here reads; the values computed are the same IEEE operations either way). */
+#if defined(__GNUC__) && !defined(__clang__)
+#define LANES_OPT __attribute__((optimize("no-trapping-math")))
+#else
+#define LANES_OPT
+#endif
+
+/* φ and its unit gradient in the base frame at the points (px, py, pz)[l], l < count, of boxes
+   and cylinders side by side: lane l's solid has pose t[c ld + l] (c < 12: the rotation, then
+   the translation), dims t[(12 + c) ld + l] and is a box where t[15 ld + l] ≠ 0, a cylinder
+   elsewhere. The same operations in the same order as world_row (mat_t_vec, point_distance,
+   mat_vec), so the same bits, but branch-free, so that the compiler vectorizes the loop (two
+   lanes per SSE2 register, four per AVX2 register). A lane of another kind gets a meaningless
+   value (the caller evaluates those alone). */
+static inline __attribute__((always_inline)) LANES_OPT void lanes_of(int kinds, int count, const double *restrict t,
+                                                                long ld, const double *restrict px,
+                                                                const double *restrict py,
+                                                                const double *restrict pz, double *restrict phi,
+                                                                double *restrict gx, double *restrict gy,
+                                                                double *restrict gz)
+{
+    for (int l = 0; l < count; l++) {
+        const double *T = t + l;
+        double r0 = px[l] - T[9 * ld], r1 = py[l] - T[10 * ld], r2 = pz[l] - T[11 * ld];
+        double x0 = T[0] * r0 + T[3 * ld] * r1 + T[6 * ld] * r2;
+        double x1 = T[ld] * r0 + T[4 * ld] * r1 + T[7 * ld] * r2;
+        double x2 = T[2 * ld] * r0 + T[5 * ld] * r1 + T[8 * ld] * r2;
+        double h0 = T[12 * ld], h1 = T[13 * ld], h2 = T[14 * ld];
+        int box = kinds == 1 ? 1 : (kinds == 2 ? 0 : T[15 * ld] != 0.0);
+        /* box (point_distance's BOX); every operation computed, then the pieces selected */
+        double ex = fabs(x0) - h0, ey = fabs(x1) - h1, ez = fabs(x2) - h2;
+        int f1 = ey > ex;
+        double worst = f1 ? ey : ex;
+        int f2 = ez > worst;
+        worst = f2 ? ez : worst;
+        int f0 = !(f1 | f2);
+        f1 = f1 & !f2;
+        double qx = ex > 0.0 ? ex : 0.0, qy = ey > 0.0 ? ey : 0.0, qz = ez > 0.0 ? ez : 0.0;
+        double out = sqrt(qx * qx + qy * qy + qz * qz);
+        int outside = worst > 0.0;
+        double inv = 1.0 / (outside ? out : 1.0);
+        double ox = (x0 < 0.0 ? -ex : ex) * inv, oy = (x1 < 0.0 ? -ey : ey) * inv, oz = (x2 < 0.0 ? -ez : ez) * inv;
+        double sx = x0 < 0.0 ? -1.0 : 1.0, sy = x1 < 0.0 ? -1.0 : 1.0, sz = x2 < 0.0 ? -1.0 : 1.0;
+        double bx = outside ? (ex > 0.0 ? ox : 0.0) : (f0 ? sx : 0.0);
+        double by = outside ? (ey > 0.0 ? oy : 0.0) : (f1 ? sy : 0.0);
+        double bz = outside ? (ez > 0.0 ? oz : 0.0) : (f2 ? sz : 0.0);
+        double bphi = outside ? out : worst;
+        /* cylinder (point_distance's CYLINDER) */
+        double rho = sqrt(x0 * x0 + x1 * x1), irho = rho > 0.0 ? rho : 1.0;
+        double dx = x0 / irho, dy = x1 / irho;
+        double ux = rho > 0.0 ? dx : 1.0, uy = rho > 0.0 ? dy : 0.0;
+        double er = rho - h0, ez2 = fabs(x2) - h1;
+        double a = er > 0.0 ? er : 0.0, b = ez2 > 0.0 ? ez2 : 0.0, cout = sqrt(a * a + b * b);
+        int coutside = (er > 0.0) | (ez2 > 0.0), side = er >= ez2;
+        double cden = coutside ? cout : 1.0;
+        double kx = a * ux / cden, ky = a * uy / cden, kz = sz * b / cden;
+        double cx = coutside ? kx : (side ? ux : 0.0);
+        double cy = coutside ? ky : (side ? uy : 0.0);
+        double cz = coutside ? kz : (side ? 0.0 : sz);
+        double cphi = coutside ? cout : (side ? er : ez2);
+        double g0 = box ? bx : cx, g1 = box ? by : cy, g2 = box ? bz : cz;
+        phi[l] = box ? bphi : cphi;
+        gx[l] = T[0] * g0 + T[ld] * g1 + T[2 * ld] * g2;
+        gy[l] = T[3 * ld] * g0 + T[4 * ld] * g1 + T[5 * ld] * g2;
+        gz[l] = T[6 * ld] * g0 + T[7 * ld] * g1 + T[8 * ld] * g2;
+    }
+}
+
+/* lanes_of for runs of boxes only (kinds 1), cylinders only (2) or both (3): the loop of each
+   computes only its kinds' pieces. */
+static __attribute__((noinline)) LANES_OPT void lanes(int kinds, int count, const double *restrict t, long ld,
+                                                      const double *restrict px, const double *restrict py,
+                                                      const double *restrict pz, double *restrict phi,
+                                                      double *restrict gx, double *restrict gy, double *restrict gz)
+{
+    if (kinds == 1)
+        lanes_of(1, count, t, ld, px, py, pz, phi, gx, gy, gz);
+    else if (kinds == 2)
+        lanes_of(2, count, t, ld, px, py, pz, phi, gx, gy, gz);
+    else
+        lanes_of(3, count, t, ld, px, py, pz, phi, gx, gy, gz);
+}
+
+/* 1 where world_run evaluates boxes and cylinders in lanes (the AVX2 build: blends make the
+   branch-free loop pay), 0 where it evaluates every solid alone (the same results). */
+#ifdef __AVX2__
+#define LANES 1
+#else
+#define LANES 0
+#endif
+
 /* The world pairs e0 … e0 + K − 1 (rows r0 … of the call) of one body (spheres a0 … a1 − 1, the
    ball (C, radius) holding them) against objects of one solid each, side by side. φ_k is convex
    and g_k a (sub)gradient of it at C, so φ_k(c_i) − r_i ≥ φ_k(C) + g_k·(c_i − C) − r_i (the
@@ -1228,7 +1349,9 @@ static inline double plane_margin(double a, const double *g, double cmax, double
    φ_k(C) − radius is ≥ far is clipped; the others' planes bound every sphere (plane_bounds, in
    single precision: a bound counts as its value less plane_margin); the sphere of least bound is
    evaluated; then the other spheres whose bound is not above the least distance so far
-   (bound_hits counts them: usually none). */
+   (bound_hits counts them: usually none). In the AVX2 build φ_k and g_k of the boxes and
+   cylinders, at C and at each object's sphere of least bound, come from lanes (four objects
+   per register, the same bits as world_row); any other solid is evaluated alone. */
 static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, int K, int rows, const double *C,
                       double radius)
 {
@@ -1265,19 +1388,47 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
     /* the ball holds the spheres: ‖c_i‖∞ ≤ ‖C‖∞ + radius and r_i ≤ radius (plane_margin) */
     double cmax = fabs(C[0]) > fabs(C[1]) ? fabs(C[0]) : fabs(C[1]);
     cmax = (fabs(C[2]) > cmax ? fabs(C[2]) : cmax) + radius;
+    /* φ_k and g_k at C: boxes and cylinders of frame 0 in lanes, any other solid alone */
+    int NS = m->n_solids, s0 = m->exact_block[5 * e0 + 3], consecutive = 1, alone = 0, kinds = 0;
+    double *lx = w->lane, *ly = lx + E + 8, *lz = ly + E + 8, *lphi = lz + E + 8, *lgx = lphi + E + 8;
+    double *lgy = lgx + E + 8, *lgz = lgy + E + 8, *gathered = lgz + E + 8; /* then 16 × (E + 8) */
     for (int k = 0; k < K; k++) {
-        int solid = m->exact_block[5 * (e0 + k) + 3];
-        const double *T = solid_frame(m, w, solid);
-        double rel[3] = {C[0] - T[9], C[1] - T[10], C[2] - T[11]}, x[3], gl[3], g[3];
-        mat_t_vec(T, rel, x);
-        double phi = point_distance(m, solid, x, gl);
+        int solid = m->exact_block[5 * (e0 + k) + 3], kind = m->solid_kind[solid];
+        consecutive = consecutive && solid == s0 + k;
+        int own = !LANES || (kind != BOX && kind != CYLINDER) || m->solid_joint[solid] != 0;
+        alone += own;
+        kinds |= own ? 0 : (kind == BOX ? 1 : 2);
+        lx[k] = C[0];
+        ly[k] = C[1];
+        lz[k] = C[2];
+    }
+    const double *table = w->tab + s0;
+    long ld = NS;
+    if (!consecutive && alone < K) { /* the run's rows of the table, gathered */
+        ld = E + 8;
+        for (int k = 0; k < K; k++)
+            for (int comp = 0; comp < 16; comp++)
+                gathered[comp * ld + k] = w->tab[comp * NS + m->exact_block[5 * (e0 + k) + 3]];
+        table = gathered;
+    }
+    if (alone < K)
+        lanes(kinds, K, table, ld, lx, ly, lz, lphi, lgx, lgy, lgz);
+    for (int k = 0; k < K; k++) {
+        int solid = m->exact_block[5 * (e0 + k) + 3], kind = m->solid_kind[solid];
+        double g[3] = {lgx[k], lgy[k], lgz[k]}, phi = lphi[k];
+        if (!LANES || (kind != BOX && kind != CYLINDER) || m->solid_joint[solid] != 0) {
+            const double *T = solid_frame(m, w, solid);
+            double rel[3] = {C[0] - T[9], C[1] - T[10], C[2] - T[11]}, x[3], gl[3];
+            mat_t_vec(T, rel, x);
+            phi = point_distance(m, solid, x, gl);
+            mat_vec(T, gl, g);
+        }
         if (phi - radius >= far + BOUND_SLACK) {
             Best none = {far, -1, {0.0, 0.0, 0.0}};
             finish(m, w, c, r0 + k, e0 + k, rows, &none, 0);
             jx[k] = jy[k] = jz[k] = nx[k] = ny[k] = nz[k] = 0.0; /* its row: 0 */
             continue;
         }
-        mat_vec(T, gl, g);
         double base = phi - g[0] * C[0] - g[1] * C[1] - g[2] * C[2];
         a[live] = (float)base;
         gx[live] = (float)g[0];
@@ -1292,14 +1443,29 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
         gx[l] = gy[l] = gz[l] = 0.0f;
     }
     plane_bounds(na, padded, sp, a, gx, gy, gz, bound, least, arg);
+    /* each live object's sphere of least bound: its row, in lanes as above (the points: the
+       spheres' centres; C where there is none) */
     for (int l = 0; l < live; l++) {
-        int e = e0 + (int)which[l], first = (int)arg[l], solid = m->exact_block[5 * e + 3];
+        int k = (int)which[l], first = (int)arg[l];
+        lx[k] = cx[first];
+        ly[k] = cy[first];
+        lz[k] = cz[first];
+    }
+    if (alone < K)
+        lanes(kinds, K, table, ld, lx, ly, lz, lphi, lgx, lgy, lgz);
+    for (int l = 0; l < live; l++) {
+        int k = (int)which[l], e = e0 + k, first = (int)arg[l], solid = m->exact_block[5 * e + 3];
         Best *b = best + l;
         b->least = far;
         b->arg = -1;
         b->g[0] = b->g[1] = b->g[2] = 0.0;
         if ((double)least[l] - margin[l] < far + BOUND_SLACK) {
-            double g[3], dist = world_row(m, w, a0 + first, solid, g);
+            int kind = m->solid_kind[solid];
+            double g[3] = {lgx[k], lgy[k], lgz[k]}, dist;
+            if (!LANES || (kind != BOX && kind != CYLINDER) || m->solid_joint[solid] != 0)
+                dist = world_row(m, w, a0 + first, solid, g);
+            else
+                dist = lphi[k] - rad[first]; /* world_row's d: φ − r_s */
             consider(b, dist, m->exact_proxy[e] + first, g);
         }
         thr[l] = up32(b->least + BOUND_SLACK + margin[l]); /* the threshold: the least so far, or far */
@@ -1372,6 +1538,8 @@ int cd_signed_distances(const Model *m, const Call *c)
         memset(c->J, 0, (size_t)rows * m->n * sizeof(double));
         screws(m, &w);
     }
+    if (LANES)
+        solid_table(m, &w);
     int S = m->n_spheres;
     for (int i = 0; i < S; i++) { /* the spheres in single precision (self_minimum's filter) */
         w.cf[i] = (float)w.c[i];
