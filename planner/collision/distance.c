@@ -164,12 +164,12 @@ static Work layout(const Model *m, double *buf)
     w.warm = w.lin + 4 * K;
     w.near = 0;
     w.jstamp = w.warm + m->n_exact + n + 1;
-    w.run = w.jstamp + S;
-    w.rows = w.run + (8 + 5) * (m->n_exact + 2) + 10 * S + 8 + cd_most(m) * (m->n_exact + 2);
+    w.rows = w.jstamp + S;
     w.screw = w.rows + 6 * (m->n_exact + 2);
     w.cf = (float *)(w.screw + 18 * n);
     w.tab = (double *)(w.cf + 4 * S);
     w.lane = w.tab + 16 * K;
+    w.run = w.lane + 22 * (m->n_exact + 8); /* last: its size depends on cd_most */
     w.n = n;
     return w;
 }
@@ -1025,7 +1025,7 @@ typedef struct {
     int count;       /* the rows: idx[0 … count − 1], or all E in order when idx is NULL */
     const int *idx;
     double *d;   /* count: the distances */
-    double *J;   /* count × n, column-major (J[j·count + r]), zeroed here; NULL: not wanted */
+    double *J;   /* count × n, column-major (J[j·count + r]), every entry written; NULL: not wanted */
     int *arg;    /* count: the minimizers */
     double *buf; /* the workspace (cd_work_size) */
 } Call;
@@ -1123,8 +1123,17 @@ static inline void finish(const Model *m, Work *w, const Call *c, int r, int e, 
     c->arg[r] = best->arg;
     if (best->arg >= 0)
         w->warm[e] = best->arg + 1;
-    if (jac && c->J && best->arg >= 0)
-        pair_row(m, w, best->arg, best->g, c->J + r, rows);
+    if (jac && c->J) { /* every entry of row r once: the minimizer's columns, 0 elsewhere */
+        int lo = 0, hi = 0, src;
+        double sign;
+        if (best->arg >= 0) {
+            pair_columns(m, best->arg, &lo, &hi, &src, &sign);
+            pair_row(m, w, best->arg, best->g, c->J + r, rows);
+        }
+        for (int j = 0; j < m->n; j++)
+            if (j < lo || j >= hi)
+                c->J[(long)j * rows + r] = 0.0;
+    }
 }
 
 /* Supporting-plane bounds of one body's spheres (c_i, r_i), i < na, against K objects side by
@@ -1490,8 +1499,11 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
         ny[k] = b->g[1];
         nz[k] = b->g[2];
     }
-    if (c->J)
+    if (c->J) { /* the K rows: the columns the body's joints move, 0 beyond */
         jacobian_rows(w, K, jx, jy, jz, nx, ny, nz, 0, m->sphere_joint[a0], 1.0, c->J + r0, rows);
+        for (int j = m->sphere_joint[a0]; j < m->n; j++)
+            memset(c->J + (long)j * rows + r0, 0, (size_t)K * sizeof(double));
+    }
 }
 
 /* The length of the run of rows from r (exact pair e) that world_run evaluates together: the
@@ -1534,10 +1546,8 @@ int cd_signed_distances(const Model *m, const Call *c)
         last[j] = c->q[j];
     }
     last[m->n] = 1.0;
-    if (c->J) {
-        memset(c->J, 0, (size_t)rows * m->n * sizeof(double));
+    if (c->J) /* J is written entry by entry (finish, world_run): no zeroing first */
         screws(m, &w);
-    }
     if (LANES)
         solid_table(m, &w);
     int S = m->n_spheres;
