@@ -937,6 +937,21 @@ static void self_minimum(const Model *m, Work *w, int e, const double *Ca, const
         double M = 0x1p-20 * (cmax + fabs(least) + 2.0 * rmax) + 1e-9;
         float sx = fx[s], sy = fy[s], sz = fz[s], reach = up32(least + rad[s] + BOUND_SLACK + M);
         int t = 0;
+#ifdef __AVX2__
+        __m256 WX = _mm256_set1_ps(sx), WY = _mm256_set1_ps(sy), WZ = _mm256_set1_ps(sz), WR = _mm256_set1_ps(reach);
+        __m256 WABS = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+        for (; t + 7 < count; t += 8) { /* eight columns per register: each lane as below */
+            __m256 vx = _mm256_sub_ps(WX, _mm256_loadu_ps(bx + t)), vy = _mm256_sub_ps(WY, _mm256_loadu_ps(by + t));
+            __m256 vz = _mm256_sub_ps(WZ, _mm256_loadu_ps(bz + t)), tau = _mm256_add_ps(WR, _mm256_loadu_ps(rb + t));
+            __m256 v2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(vx, vx), _mm256_mul_ps(vy, vy)), _mm256_mul_ps(vz, vz));
+            int hit = _mm256_movemask_ps(_mm256_cmp_ps(v2, _mm256_mul_ps(tau, _mm256_and_ps(tau, WABS)), _CMP_LE_OQ));
+            for (int l = 0; hit; l++, hit >>= 1)
+                if (hit & 1) {
+                    double g[3], d = self_row(m, w, s, b0 + t + l, g);
+                    consider(best, d, row0 + (s - a0) * count + t + l, g);
+                }
+        }
+#endif
 #ifdef __SSE2__
         __m128 SX = _mm_set1_ps(sx), SY = _mm_set1_ps(sy), SZ = _mm_set1_ps(sz), RE = _mm_set1_ps(reach);
         __m128 ABS = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
@@ -1407,6 +1422,9 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
         int own = !LANES || (kind != BOX && kind != CYLINDER) || m->solid_joint[solid] != 0;
         alone += own;
         kinds |= own ? 0 : (kind == BOX ? 1 : 2);
+    }
+    int lanes4 = (K + 3) & ~3; /* whole registers: the lanes past K compute what nobody reads */
+    for (int k = 0; k < lanes4; k++) {
         lx[k] = C[0];
         ly[k] = C[1];
         lz[k] = C[2];
@@ -1421,7 +1439,7 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
         table = gathered;
     }
     if (alone < K)
-        lanes(kinds, K, table, ld, lx, ly, lz, lphi, lgx, lgy, lgz);
+        lanes(kinds, lanes4, table, ld, lx, ly, lz, lphi, lgx, lgy, lgz);
     for (int k = 0; k < K; k++) {
         int solid = m->exact_block[5 * (e0 + k) + 3], kind = m->solid_kind[solid];
         double g[3] = {lgx[k], lgy[k], lgz[k]}, phi = lphi[k];
@@ -1461,7 +1479,7 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
         lz[k] = cz[first];
     }
     if (alone < K)
-        lanes(kinds, K, table, ld, lx, ly, lz, lphi, lgx, lgy, lgz);
+        lanes(kinds, lanes4, table, ld, lx, ly, lz, lphi, lgx, lgy, lgz);
     for (int l = 0; l < live; l++) {
         int k = (int)which[l], e = e0 + k, first = (int)arg[l], solid = m->exact_block[5 * e + 3];
         Best *b = best + l;

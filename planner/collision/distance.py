@@ -1032,6 +1032,7 @@ class Kernel:
         self._call = _Call(q=self._q.ctypes.data, far=self._far, buf=self._work.ctypes.data)
         self._call_ref = ctypes.byref(self._call)
         self._rows: tuple | None = None  # (row count, output buffers, the address of J's)
+        self._mode: bool | None = None  # J wanted, when the call's idx is None (None: set per call)
 
     @staticmethod
     def _bad(q: np.ndarray) -> bool:
@@ -1090,12 +1091,15 @@ class Kernel:
             bufs = (np.empty(m), np.empty((m, layout.n), order="F"), np.empty(m, dtype=np.int32))
             self._rows = (m, bufs, bufs[1].ctypes.data)
             call.count, call.d, call.arg = m, bufs[0].ctypes.data, bufs[2].ctypes.data
+            self._mode = None
         _, (d, J, arg), at_J = self._rows
         self._q[:] = q
         if far != self._far:  # a ctypes field costs a conversion: set only when it changes
             call.far = self._far = far
-        call.idx = None if idx is None else idx.ctypes.data
-        call.J = at_J if jacobian else None
+        if idx is not None or self._mode is not jacobian:  # likewise idx and J
+            call.idx = None if idx is None else idx.ctypes.data
+            call.J = at_J if jacobian else None
+            self._mode = jacobian if idx is None else None
         if self.lib.cd_signed_distances(self._ref, self._call_ref) < 0:
             return None
         return d.copy(), (J.copy(order="K") if jacobian else None), (arg.astype(np.int64) if index else None)

@@ -50,6 +50,9 @@ __all__ = ["CollisionModel", "ExactPair", "ProxyPair", "MAX_PROXY_PAIRS"]
 #: 10⁶ pairs and 7 joints). A scene that needs more is refused before anything is built.
 MAX_PROXY_PAIRS = 1_000_000
 
+_FLOAT64 = np.dtype(np.float64)  # native float64 (a dtype of another byte order is another object)
+_STRIDE = (8,)  # the strides of a contiguous float64 vector
+
 
 class ExactPair(NamedTuple):
     """One exact pair: ``kind`` "world" (body ``a``, scene object ``b``) or "self" (bodies a, b).
@@ -261,6 +264,7 @@ class CollisionModel:
             sides,
         )
         self.kernel = distance.Kernel(layout, distance.library())
+        self._shape = (self.arm.n,)
         self._callbacks: list = []
         self.exact = ExactModel(self.arm, bodies, objects, exact, margin=self.margin)
 
@@ -278,8 +282,9 @@ class CollisionModel:
     # -- inputs ---------------------------------------------------------------------------------
     def _q(self, q) -> np.ndarray:
         """Return q as a float (n,) array; the kernel checks finiteness and bound (see _refuse)."""
-        fast = type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self.arm.n,)
-        if fast and q.flags.c_contiguous:
+        # the common case without a copy: a contiguous native float64 (n,) array (the checks
+        # that cost least: the dtype object, the shape and the strides compared as they are)
+        if type(q) is np.ndarray and q.dtype is _FLOAT64 and q.shape == self._shape and q.strides == _STRIDE:
             return q
         return as_vector(q, self.arm.n, "q", bound=MAX_MAGNITUDE)
 
