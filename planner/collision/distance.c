@@ -226,6 +226,21 @@ static inline void point_column(const Model *m, const Work *w, int j, const doub
     }
 }
 
+/* c_i = R x_i + t (place's operations in its order) for count points x (AoS, 3 each), into the
+   coordinate arrays cx, cy, cz: a loop the compiler vectorizes. */
+static void centres(const double *R, const double *t, int count, const double *restrict x, double *restrict cx,
+                    double *restrict cy, double *restrict cz)
+{
+    double r0 = R[0], r1 = R[1], r2 = R[2], r3 = R[3], r4 = R[4], r5 = R[5], r6 = R[6], r7 = R[7], r8 = R[8];
+    double t0 = t[0], t1 = t[1], t2 = t[2];
+    for (int i = 0; i < count; i++) {
+        const double *v = x + 3 * i;
+        cx[i] = (r0 * v[0] + r1 * v[1] + r2 * v[2]) + t0;
+        cy[i] = (r3 * v[0] + r4 * v[1] + r5 * v[2]) + t1;
+        cz[i] = (r6 * v[0] + r7 * v[1] + r8 * v[2]) + t2;
+    }
+}
+
 /* The frames, the joint axes and origins, the sphere centres (and their Jacobians when jac),
    the poses of the arm's solids in the base frame when solids (the world's are their own:
    solid_frame); the witness points are placed lazily (points_of). */
@@ -257,15 +272,16 @@ static void kinematics(const Model *m, const double *q, Work *w, int jac, int so
         }
     }
     double *cx = w->c, *cy = w->c + S, *cz = w->c + 2 * S;
-    for (int s = 0; s < S; s++) {
+    for (int s = 0; s < S;) { /* the centres, the spheres of one frame at a time (place's arithmetic) */
+        int js = m->sphere_joint[s], end = s + 1;
+        while (end < S && m->sphere_joint[end] == js)
+            end++;
+        centres(w->R + 9 * js, w->p + 3 * js, end - s, m->sphere_center + 3 * s, cx + s, cy + s, cz + s);
+        s = end;
+    }
+    for (int s = 0; jac && s < S; s++) {
         int js = m->sphere_joint[s];
-        double c[3];
-        place(w->R + 9 * js, w->p + 3 * js, m->sphere_center + 3 * s, c);
-        cx[s] = c[0];
-        cy[s] = c[1];
-        cz[s] = c[2];
-        if (!jac)
-            continue;
+        double c[3] = {cx[s], cy[s], cz[s]};
         for (int j = 0; j < n; j++) {
             double col[3] = {0.0, 0.0, 0.0};
             if (j < js)
