@@ -1519,11 +1519,15 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
     for (int l = 0; l < live; l++) {
         int k = (int)which[l], e = e0 + k, first = (int)arg[l], solid = m->exact_block[5 * e + 3];
         Best *b = best + l;
-        for (int i = 0; hit[l] > 1 && i < na; i++) /* besides the first, a sphere whose bound is ≤ d* */
-            if (i != first && (double)bound[(long)i * padded + l] - margin[l] <= b->least + BOUND_SLACK) {
-                double h[3], d = world_row(m, w, a0 + i, solid, h);
-                consider(b, d, m->exact_proxy[e] + i, h);
-            }
+        if (hit[l] > 1) { /* besides the first, a sphere whose bound is ≤ d* */
+            const float *column = bound + l;
+            double low = margin[l];
+            for (int i = 0; i < na; i++)
+                if (i != first && (double)column[(long)i * padded] - low <= b->least + BOUND_SLACK) {
+                    double h[3], d = world_row(m, w, a0 + i, solid, h);
+                    consider(b, d, m->exact_proxy[e] + i, h);
+                }
+        }
         finish(m, w, c, r0 + k, e, rows, b, 0);
         int at = b->arg >= 0 ? m->pair_a[b->arg] : 0; /* the minimizer's centre and normal (none: 0) */
         jx[k] = b->arg >= 0 ? w->c[at] : 0.0;
