@@ -1088,16 +1088,37 @@ static void screws(const Model *m, Work *w)
 }
 
 /* Jacobian rows k < count of points c_k with unit normals g_k (SoA, padded to an even count):
-   J[j·stride + k] = sign (U_j·(c_k × g_k) + V_j·g_k) for lo ≤ j < hi. Two rows at a time in SSE2
-   registers where the compiler has them, the plain loop otherwise (the same operations in the
-   same order: one row alone comes out as it does beside another). */
+   J[j·stride + k] = sign (U_j·(c_k × g_k) + V_j·g_k) for lo ≤ j < hi. Four rows at a time in
+   AVX2 registers (the AVX2 build), then two at a time in SSE2 registers where the compiler has
+   them, the plain loop otherwise (the same operations in the same order: one row alone comes
+   out as it does beside others). */
 static void jacobian_rows(const Work *w, int count, const double *restrict cx, const double *restrict cy,
                           const double *restrict cz, const double *restrict gx, const double *restrict gy,
                           const double *restrict gz, int lo, int hi, double sign, double *restrict J, long stride)
 {
+    int k = 0;
+#ifdef __AVX2__
+    __m256d sg4 = _mm256_set1_pd(sign);
+    for (; k + 3 < count; k += 4) {
+        __m256d CX = _mm256_loadu_pd(cx + k), CY = _mm256_loadu_pd(cy + k), CZ = _mm256_loadu_pd(cz + k);
+        __m256d GX = _mm256_loadu_pd(gx + k), GY = _mm256_loadu_pd(gy + k), GZ = _mm256_loadu_pd(gz + k);
+        __m256d MX = _mm256_sub_pd(_mm256_mul_pd(CY, GZ), _mm256_mul_pd(CZ, GY));
+        __m256d MY = _mm256_sub_pd(_mm256_mul_pd(CZ, GX), _mm256_mul_pd(CX, GZ));
+        __m256d MZ = _mm256_sub_pd(_mm256_mul_pd(CX, GY), _mm256_mul_pd(CY, GX));
+        for (int j = lo; j < hi; j++) {
+            const double *s = w->screw + 6 * j;
+            __m256d row = _mm256_add_pd(_mm256_mul_pd(_mm256_broadcast_sd(s), MX), _mm256_mul_pd(_mm256_broadcast_sd(s + 1), MY));
+            row = _mm256_add_pd(row, _mm256_mul_pd(_mm256_broadcast_sd(s + 2), MZ));
+            row = _mm256_add_pd(row, _mm256_mul_pd(_mm256_broadcast_sd(s + 3), GX));
+            row = _mm256_add_pd(row, _mm256_mul_pd(_mm256_broadcast_sd(s + 4), GY));
+            row = _mm256_mul_pd(_mm256_add_pd(row, _mm256_mul_pd(_mm256_broadcast_sd(s + 5), GZ)), sg4);
+            _mm256_storeu_pd(J + j * stride + k, row);
+        }
+    }
+#endif
 #ifdef __SSE2__
     __m128d sg = _mm_set1_pd(sign);
-    for (int k = 0; k < count; k += 2) {
+    for (; k < count; k += 2) {
         __m128d CX = _mm_loadu_pd(cx + k), CY = _mm_loadu_pd(cy + k), CZ = _mm_loadu_pd(cz + k);
         __m128d GX = _mm_loadu_pd(gx + k), GY = _mm_loadu_pd(gy + k), GZ = _mm_loadu_pd(gz + k);
         __m128d MX = _mm_sub_pd(_mm_mul_pd(CY, GZ), _mm_mul_pd(CZ, GY));
@@ -1117,7 +1138,7 @@ static void jacobian_rows(const Work *w, int count, const double *restrict cx, c
         }
     }
 #else
-    for (int k = 0; k < count; k++) {
+    for (; k < count; k++) {
         double mx = cy[k] * gz[k] - cz[k] * gy[k], my = cz[k] * gx[k] - cx[k] * gz[k];
         double mz = cx[k] * gy[k] - cy[k] * gx[k];
         for (int j = lo; j < hi; j++) {
