@@ -20,8 +20,8 @@
  *
  * The file is built twice on x86-64: for the baseline (SSE2) and with -mavx2 -ffp-contract=off
  * (the loader takes that one where the CPU runs AVX2: cd_cpu_avx2). The AVX2 build widens the
- * single-precision bounds to eight objects per register and evaluates boxes and cylinders in
- * lanes of four; every double-precision value is the same IEEE operation in the same order as
+ * single-precision bounds to eight objects per register, evaluates boxes and cylinders in lanes
+ * of four and the Jacobian rows four at a time; every double-precision value is the same IEEE operation in the same order as
  * in the baseline build (no fused multiply-add), so the two builds agree bit for bit.
  */
 #include <math.h>
@@ -114,7 +114,7 @@ typedef struct {
                         four times (float); E + 2 Best; the bounds (float, the most spheres of a body ×
                         (E + 3)) */
     double *rows;    /* 6 × (E + 2): a run's Jacobian rows, the points and normals (world_run) */
-    double *screw;   /* 18 n: the joints' screws in the base frame (screws), then each component twice */
+    double *screw;   /* 30 n: the joints' screws in the base frame (screws), then each component four times */
     float *cf;       /* 4 S: the sphere centres x, y, z and radii in single precision (self_minimum) */
     double *tab;     /* 16 × K: the world solids' poses (12) and dims (3) component by component,
                         tab[c K + k], and 1 for a box (the lanes of world_run) */
@@ -136,7 +136,7 @@ int cd_work_size(const Model *m)
     int n = m->n, S = m->n_spheres, K = m->n_solids, C = m->n_clouds;
     int U = m->n_supports, most = cd_most(m);
     return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C +
-           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 8 + 18 * n + 2 * S +
+           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 8 + 30 * n + 2 * S +
            16 * K + 22 * (m->n_exact + 8);
 }
 
@@ -166,7 +166,7 @@ static Work layout(const Model *m, double *buf)
     w.jstamp = w.warm + m->n_exact + n + 1;
     w.rows = w.jstamp + S;
     w.screw = w.rows + 6 * (m->n_exact + 2);
-    w.cf = (float *)(w.screw + 18 * n);
+    w.cf = (float *)(w.screw + 30 * n);
     w.tab = (double *)(w.cf + 4 * S);
     w.lane = w.tab + 16 * K;
     w.run = w.lane + 22 * (m->n_exact + 8); /* last: its size depends on cd_most */
@@ -1082,74 +1082,85 @@ static void screws(const Model *m, Work *w)
             s[4] = u[1];
             s[5] = u[2];
         }
-        for (int i = 0; i < 6; i++) /* and each component twice (jacobian_rows's SSE2 operands) */
-            w->screw[6 * m->n + 12 * j + 2 * i] = w->screw[6 * m->n + 12 * j + 2 * i + 1] = s[i];
+        for (int i = 0; i < 6; i++) /* and each component four times (jacobian_lanes' operands) */
+            for (int l = 0; l < 4; l++)
+                w->screw[6 * m->n + 24 * j + 4 * i + l] = s[i];
     }
 }
+
+/* Jacobian rows k ≥ k0 of points c_k with unit normals g_k (SoA), W rows per vector (GCC and
+   Clang vector extensions: each lane the same IEEE operations in the same order as a row alone):
+   J[j·stride + k] = sign (U_j·(c_k × g_k) + V_j·g_k) for lo ≤ j < hi, the screw components read
+   from their four copies (screws). With whole, only whole vectors (k + W ≤ count); otherwise up to
+   count, the last vector's lanes beyond count reading the operands' padding and not stored. Returns
+   the first row not done. */
+#define JACOBIAN_LANES(W)                                                                                          \
+    static inline __attribute__((always_inline)) int jacobian_lanes_##W(                                           \
+        const Work *w, int k, int count, int whole, const double *restrict cx, const double *restrict cy,          \
+        const double *restrict cz, const double *restrict gx, const double *restrict gy, const double *restrict gz, \
+        int lo, int hi, double sign, double *restrict J, long stride)                                              \
+    {                                                                                                              \
+        typedef double V __attribute__((vector_size(8 * (W))));                                                    \
+        V sg = (V){0.0} + sign;                                                                                    \
+        for (; whole ? k + (W) <= count : k < count; k += (W)) {                                                   \
+            V CX, CY, CZ, GX, GY, GZ;                                                                              \
+            memcpy(&CX, cx + k, sizeof CX);                                                                        \
+            memcpy(&CY, cy + k, sizeof CY);                                                                        \
+            memcpy(&CZ, cz + k, sizeof CZ);                                                                        \
+            memcpy(&GX, gx + k, sizeof GX);                                                                        \
+            memcpy(&GY, gy + k, sizeof GY);                                                                        \
+            memcpy(&GZ, gz + k, sizeof GZ);                                                                        \
+            V MX = CY * GZ - CZ * GY, MY = CZ * GX - CX * GZ, MZ = CX * GY - CY * GX;                              \
+            for (int j = lo; j < hi; j++) {                                                                        \
+                const double *s = w->screw + 6 * w->n + 24 * j; /* each component four times */                    \
+                V S0, S1, S2, S3, S4, S5;                                                                          \
+                memcpy(&S0, s, sizeof S0);                                                                         \
+                memcpy(&S1, s + 4, sizeof S1);                                                                     \
+                memcpy(&S2, s + 8, sizeof S2);                                                                     \
+                memcpy(&S3, s + 12, sizeof S3);                                                                    \
+                memcpy(&S4, s + 16, sizeof S4);                                                                    \
+                memcpy(&S5, s + 20, sizeof S5);                                                                    \
+                V row = S0 * MX + S1 * MY;                                                                         \
+                row = row + S2 * MZ;                                                                               \
+                row = row + S3 * GX;                                                                               \
+                row = row + S4 * GY;                                                                               \
+                row = (row + S5 * GZ) * sg;                                                                        \
+                if (k + (W) <= count)                                                                              \
+                    memcpy(J + j * stride + k, &row, sizeof row);                                                  \
+                else                                                                                               \
+                    for (int l = 0; k + l < count; l++)                                                            \
+                        J[j * stride + k + l] = row[l];                                                            \
+            }                                                                                                      \
+        }                                                                                                          \
+        return k;                                                                                                  \
+    }
+
+#ifdef __AVX2__
+JACOBIAN_LANES(4)
+#endif
+#ifdef __SSE2__
+JACOBIAN_LANES(2)
+#else
+JACOBIAN_LANES(1)
+#endif
 
 /* Jacobian rows k < count of points c_k with unit normals g_k (SoA, padded to an even count):
    J[j·stride + k] = sign (U_j·(c_k × g_k) + V_j·g_k) for lo ≤ j < hi. Four rows at a time in
    AVX2 registers (the AVX2 build), then two at a time in SSE2 registers where the compiler has
-   them, the plain loop otherwise (the same operations in the same order: one row alone comes
-   out as it does beside others). */
+   them, one at a time otherwise (the same operations in the same order: one row alone comes out
+   as it does beside others). */
 static void jacobian_rows(const Work *w, int count, const double *restrict cx, const double *restrict cy,
                           const double *restrict cz, const double *restrict gx, const double *restrict gy,
                           const double *restrict gz, int lo, int hi, double sign, double *restrict J, long stride)
 {
     int k = 0;
 #ifdef __AVX2__
-    __m256d sg4 = _mm256_set1_pd(sign);
-    for (; k + 3 < count; k += 4) {
-        __m256d CX = _mm256_loadu_pd(cx + k), CY = _mm256_loadu_pd(cy + k), CZ = _mm256_loadu_pd(cz + k);
-        __m256d GX = _mm256_loadu_pd(gx + k), GY = _mm256_loadu_pd(gy + k), GZ = _mm256_loadu_pd(gz + k);
-        __m256d MX = _mm256_sub_pd(_mm256_mul_pd(CY, GZ), _mm256_mul_pd(CZ, GY));
-        __m256d MY = _mm256_sub_pd(_mm256_mul_pd(CZ, GX), _mm256_mul_pd(CX, GZ));
-        __m256d MZ = _mm256_sub_pd(_mm256_mul_pd(CX, GY), _mm256_mul_pd(CY, GX));
-        for (int j = lo; j < hi; j++) {
-            const double *s = w->screw + 6 * j;
-            __m256d row = _mm256_add_pd(_mm256_mul_pd(_mm256_broadcast_sd(s), MX), _mm256_mul_pd(_mm256_broadcast_sd(s + 1), MY));
-            row = _mm256_add_pd(row, _mm256_mul_pd(_mm256_broadcast_sd(s + 2), MZ));
-            row = _mm256_add_pd(row, _mm256_mul_pd(_mm256_broadcast_sd(s + 3), GX));
-            row = _mm256_add_pd(row, _mm256_mul_pd(_mm256_broadcast_sd(s + 4), GY));
-            row = _mm256_mul_pd(_mm256_add_pd(row, _mm256_mul_pd(_mm256_broadcast_sd(s + 5), GZ)), sg4);
-            _mm256_storeu_pd(J + j * stride + k, row);
-        }
-    }
+    k = jacobian_lanes_4(w, k, count, 1, cx, cy, cz, gx, gy, gz, lo, hi, sign, J, stride);
 #endif
 #ifdef __SSE2__
-    __m128d sg = _mm_set1_pd(sign);
-    for (; k < count; k += 2) {
-        __m128d CX = _mm_loadu_pd(cx + k), CY = _mm_loadu_pd(cy + k), CZ = _mm_loadu_pd(cz + k);
-        __m128d GX = _mm_loadu_pd(gx + k), GY = _mm_loadu_pd(gy + k), GZ = _mm_loadu_pd(gz + k);
-        __m128d MX = _mm_sub_pd(_mm_mul_pd(CY, GZ), _mm_mul_pd(CZ, GY));
-        __m128d MY = _mm_sub_pd(_mm_mul_pd(CZ, GX), _mm_mul_pd(CX, GZ));
-        __m128d MZ = _mm_sub_pd(_mm_mul_pd(CX, GY), _mm_mul_pd(CY, GX));
-        for (int j = lo; j < hi; j++) {
-            const double *s = w->screw + 6 * w->n + 12 * j; /* each component twice */
-            __m128d row = _mm_add_pd(_mm_mul_pd(_mm_loadu_pd(s), MX), _mm_mul_pd(_mm_loadu_pd(s + 2), MY));
-            row = _mm_add_pd(row, _mm_mul_pd(_mm_loadu_pd(s + 4), MZ));
-            row = _mm_add_pd(row, _mm_mul_pd(_mm_loadu_pd(s + 6), GX));
-            row = _mm_add_pd(row, _mm_mul_pd(_mm_loadu_pd(s + 8), GY));
-            row = _mm_mul_pd(_mm_add_pd(row, _mm_mul_pd(_mm_loadu_pd(s + 10), GZ)), sg);
-            if (k + 1 < count)
-                _mm_storeu_pd(J + j * stride + k, row);
-            else
-                _mm_store_sd(J + j * stride + k, row);
-        }
-    }
+    jacobian_lanes_2(w, k, count, 0, cx, cy, cz, gx, gy, gz, lo, hi, sign, J, stride);
 #else
-    for (; k < count; k++) {
-        double mx = cy[k] * gz[k] - cz[k] * gy[k], my = cz[k] * gx[k] - cx[k] * gz[k];
-        double mz = cx[k] * gy[k] - cy[k] * gx[k];
-        for (int j = lo; j < hi; j++) {
-            const double *s = w->screw + 6 * j;
-            double row = s[0] * mx + s[1] * my;
-            row = row + s[2] * mz;
-            row = row + s[3] * gx[k];
-            row = row + s[4] * gy[k];
-            J[j * stride + k] = (row + s[5] * gz[k]) * sign;
-        }
-    }
+    jacobian_lanes_1(w, k, count, 0, cx, cy, cz, gx, gy, gz, lo, hi, sign, J, stride);
 #endif
 }
 
