@@ -257,6 +257,33 @@ MEASURES = [
     "about 0.11 µs per thousand instructions and the Python layer 4 to 6 µs, so 20 µs with the "
     "given proxy needs about 130 thousand instructions per call, 40 % fewer than now: the world "
     "pairs evaluated across objects in SIMD, or AVX2 behind a dispatch.",
+    "- AVX2 behind a dispatch (issue 19): the kernel is also built with `-mavx2 "
+    "-ffp-contract=off` (no fused multiply-add, so the same IEEE operations in the same order) "
+    "and that build is taken where the CPU runs AVX2 (`cd_cpu_avx2`), the generic x86-64 build "
+    "elsewhere; tests/test_collision_builds.py compares the two bit for bit (d, J, minimizers, "
+    "every proxy row, the screen). In the AVX2 build the single-precision plane bounds and their "
+    "counts take eight objects per register, the boxes' and cylinders' φ and ∇φ of a body's world "
+    "pairs four objects per register (branch-free, bit for bit world_row's), the self filter "
+    "eight columns and the Jacobian rows four rows per register; in both builds J is written once "
+    "instead of zeroed first, the sphere centres are placed one frame at a time in a vectorized "
+    "loop, and the Python layer sets the ctypes fields only when they change. Each step was "
+    "checked bit for bit against the kernel before it (d, J, minimizers and every proxy row, "
+    "16,800 calls: the 7 scenarios, both proxies, random configurations and motions, unclipped "
+    "and far = 0.3, both builds). Instructions per call (callgrind, the compiled call, AVX2 "
+    "build, 1000 random configurations, unclipped with J): own proxy 103 to 186 thousand, median "
+    "128 (main's generic build: 175); given proxy 122 to 210, median 149 (main: 208); this "
+    "source's generic build takes 25 to 38 % more (box, table_pick and bookshelf_thin, both "
+    "proxies). Paired against main (the C driver, this kernel's AVX2 build against main's generic "
+    "build alternately, five rounds, median of the ratios; load 14.7): own proxy 0.80 to 0.90 "
+    "times main's CPU time (the compiled call's median over the scenarios 16.2 to 13.3 µs), given "
+    "proxy 0.79 to 0.88 (19.8 to 16.1 µs). The Python layer (`signed_distances` less the bare "
+    "ctypes call with q copied in) is 1.5 to 2 µs (box and table_pick, load 10); dropping the "
+    "ctypes argument types or calling through `PyDLL` would save 0.06 to 0.09 µs a call (not "
+    "done).",
+    "- Tried and not kept (paired runs and callgrind as above): `project` four spheres per AVX2 "
+    "register (1.5 to 4.5 % slower: a body has 6 to 19 spheres a side, and the lanes' reduction "
+    "costs more than it saves; load 5 to 8); skipping four self rows at once where all four "
+    "bounds are above the least (more instructions: given table_pick 149.7 to 150.5 thousand).",
     "",
 ]
 
