@@ -280,6 +280,13 @@ MEASURES = [
     "ctypes call with q copied in) is 1.5 to 2 µs (box and table_pick, load 10); dropping the "
     "ctypes argument types or calling through `PyDLL` would save 0.06 to 0.09 µs a call (not "
     "done).",
+    "- End to end, paired (`signed_distances` from Python, 1000 random configurations per "
+    "scenario, the least of 3 passes; this branch and main alternately, three rounds, within one "
+    "minute, load 15): median over the scenarios 11.1 against 13.7 µs with the own proxy (ratio "
+    "0.80 to 0.88, median 0.81), 12.5 against 15.5 µs with the given proxy (0.79 to 0.87, median "
+    "0.81). Main's own figures there are far below those of its table (28.1 and 31.6 µs at load "
+    "12.9): this shared machine's speed varies with the other jobs by more than the load average "
+    "shows, so the paired ratios, not two tables, compare versions.",
     "- Tried and not kept (paired runs and callgrind as above): `project` four spheres per AVX2 "
     "register (1.5 to 4.5 % slower: a body has 6 to 19 spheres a side, and the lanes' reduction "
     "costs more than it saves; load 5 to 8); skipping four self rows at once where all four "
