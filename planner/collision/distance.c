@@ -17,11 +17,20 @@
  * cd_signed_distances takes the world pairs of one body together (world_run): the objects side
  * by side, two per SSE2 register (x86-64's baseline; a plain loop elsewhere), and the Jacobian
  * rows of its minimizers from the joints' screws, two rows at a time.
+ *
+ * The file is built twice on x86-64: for the baseline (SSE2) and with -mavx2 -ffp-contract=off
+ * (the loader takes that one where the CPU runs AVX2: cd_cpu_avx2). The AVX2 build widens the
+ * single-precision bounds to eight objects per register, evaluates boxes and cylinders in lanes
+ * of four and the Jacobian rows four at a time; every double-precision value is the same IEEE operation in the same order as
+ * in the baseline build (no fused multiply-add), so the two builds agree bit for bit.
  */
 #include <math.h>
 #include <string.h>
 #ifdef __SSE2__
 #include <emmintrin.h>
+#endif
+#ifdef __AVX2__
+#include <immintrin.h>
 #endif
 
 #define MAX_MAGNITUDE 1e6 /* a joint value beyond this is refused (planner._checks) */
@@ -105,8 +114,12 @@ typedef struct {
                         four times (float); E + 2 Best; the bounds (float, the most spheres of a body ×
                         (E + 3)) */
     double *rows;    /* 6 × (E + 2): a run's Jacobian rows, the points and normals (world_run) */
-    double *screw;   /* 18 n: the joints' screws in the base frame (screws), then each component twice */
+    double *screw;   /* 30 n: the joints' screws in the base frame (screws), then each component four times */
     float *cf;       /* 4 S: the sphere centres x, y, z and radii in single precision (self_minimum) */
+    double *tab;     /* 16 × K: the world solids' poses (12) and dims (3) component by component,
+                        tab[c K + k], and 1 for a box (the lanes of world_run) */
+    double *lane;    /* 22 × (E + 8): a run's points, φ and base-frame gradients (world_run), and
+                        a gathered table when its solids are not consecutive */
     int n;           /* the joints */
 } Work;
 
@@ -123,7 +136,8 @@ int cd_work_size(const Model *m)
     int n = m->n, S = m->n_spheres, K = m->n_solids, C = m->n_clouds;
     int U = m->n_supports, most = cd_most(m);
     return 12 * (n + 1) + 6 * n + 3 * S + 3 * S * n + 12 * K + 7 * S + m->n_pairs + 3 * m->cloud_points[C] + C +
-           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 8 + 18 * n + 2 * S;
+           12 * U + 3 * m->supp_points[U] + U + 4 * K + m->n_exact + n + 1 + S + (8 + 5 + most + 6) * (m->n_exact + 2) + 10 * S + 8 + 30 * n + 2 * S +
+           16 * K + 22 * (m->n_exact + 8);
 }
 
 static Work layout(const Model *m, double *buf)
@@ -150,10 +164,12 @@ static Work layout(const Model *m, double *buf)
     w.warm = w.lin + 4 * K;
     w.near = 0;
     w.jstamp = w.warm + m->n_exact + n + 1;
-    w.run = w.jstamp + S;
-    w.rows = w.run + (8 + 5) * (m->n_exact + 2) + 10 * S + 8 + cd_most(m) * (m->n_exact + 2);
+    w.rows = w.jstamp + S;
     w.screw = w.rows + 6 * (m->n_exact + 2);
-    w.cf = (float *)(w.screw + 18 * n);
+    w.cf = (float *)(w.screw + 30 * n);
+    w.tab = (double *)(w.cf + 4 * S);
+    w.lane = w.tab + 16 * K;
+    w.run = w.lane + 22 * (m->n_exact + 8); /* last: its size depends on cd_most */
     w.n = n;
     return w;
 }
@@ -210,6 +226,21 @@ static inline void point_column(const Model *m, const Work *w, int j, const doub
     }
 }
 
+/* c_i = R x_i + t (place's operations in its order) for count points x (AoS, 3 each), into the
+   coordinate arrays cx, cy, cz: a loop the compiler vectorizes. */
+static void centres(const double *R, const double *t, int count, const double *restrict x, double *restrict cx,
+                    double *restrict cy, double *restrict cz)
+{
+    double r0 = R[0], r1 = R[1], r2 = R[2], r3 = R[3], r4 = R[4], r5 = R[5], r6 = R[6], r7 = R[7], r8 = R[8];
+    double t0 = t[0], t1 = t[1], t2 = t[2];
+    for (int i = 0; i < count; i++) {
+        const double *v = x + 3 * i;
+        cx[i] = (r0 * v[0] + r1 * v[1] + r2 * v[2]) + t0;
+        cy[i] = (r3 * v[0] + r4 * v[1] + r5 * v[2]) + t1;
+        cz[i] = (r6 * v[0] + r7 * v[1] + r8 * v[2]) + t2;
+    }
+}
+
 /* The frames, the joint axes and origins, the sphere centres (and their Jacobians when jac),
    the poses of the arm's solids in the base frame when solids (the world's are their own:
    solid_frame); the witness points are placed lazily (points_of). */
@@ -241,15 +272,16 @@ static void kinematics(const Model *m, const double *q, Work *w, int jac, int so
         }
     }
     double *cx = w->c, *cy = w->c + S, *cz = w->c + 2 * S;
-    for (int s = 0; s < S; s++) {
+    for (int s = 0; s < S;) { /* the centres, the spheres of one frame at a time (place's arithmetic) */
+        int js = m->sphere_joint[s], end = s + 1;
+        while (end < S && m->sphere_joint[end] == js)
+            end++;
+        centres(w->R + 9 * js, w->p + 3 * js, end - s, m->sphere_center + 3 * s, cx + s, cy + s, cz + s);
+        s = end;
+    }
+    for (int s = 0; jac && s < S; s++) {
         int js = m->sphere_joint[s];
-        double c[3];
-        place(w->R + 9 * js, w->p + 3 * js, m->sphere_center + 3 * s, c);
-        cx[s] = c[0];
-        cy[s] = c[1];
-        cz[s] = c[2];
-        if (!jac)
-            continue;
+        double c[3] = {cx[s], cy[s], cz[s]};
         for (int j = 0; j < n; j++) {
             double col[3] = {0.0, 0.0, 0.0};
             if (j < js)
@@ -921,6 +953,21 @@ static void self_minimum(const Model *m, Work *w, int e, const double *Ca, const
         double M = 0x1p-20 * (cmax + fabs(least) + 2.0 * rmax) + 1e-9;
         float sx = fx[s], sy = fy[s], sz = fz[s], reach = up32(least + rad[s] + BOUND_SLACK + M);
         int t = 0;
+#ifdef __AVX2__
+        __m256 WX = _mm256_set1_ps(sx), WY = _mm256_set1_ps(sy), WZ = _mm256_set1_ps(sz), WR = _mm256_set1_ps(reach);
+        __m256 WABS = _mm256_castsi256_ps(_mm256_set1_epi32(0x7fffffff));
+        for (; t + 7 < count; t += 8) { /* eight columns per register: each lane as below */
+            __m256 vx = _mm256_sub_ps(WX, _mm256_loadu_ps(bx + t)), vy = _mm256_sub_ps(WY, _mm256_loadu_ps(by + t));
+            __m256 vz = _mm256_sub_ps(WZ, _mm256_loadu_ps(bz + t)), tau = _mm256_add_ps(WR, _mm256_loadu_ps(rb + t));
+            __m256 v2 = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(vx, vx), _mm256_mul_ps(vy, vy)), _mm256_mul_ps(vz, vz));
+            int hit = _mm256_movemask_ps(_mm256_cmp_ps(v2, _mm256_mul_ps(tau, _mm256_and_ps(tau, WABS)), _CMP_LE_OQ));
+            for (int l = 0; hit; l++, hit >>= 1)
+                if (hit & 1) {
+                    double g[3], d = self_row(m, w, s, b0 + t + l, g);
+                    consider(best, d, row0 + (s - a0) * count + t + l, g);
+                }
+        }
+#endif
 #ifdef __SSE2__
         __m128 SX = _mm_set1_ps(sx), SY = _mm_set1_ps(sy), SZ = _mm_set1_ps(sz), RE = _mm_set1_ps(reach);
         __m128 ABS = _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff));
@@ -1009,7 +1056,7 @@ typedef struct {
     int count;       /* the rows: idx[0 … count − 1], or all E in order when idx is NULL */
     const int *idx;
     double *d;   /* count: the distances */
-    double *J;   /* count × n, column-major (J[j·count + r]), zeroed here; NULL: not wanted */
+    double *J;   /* count × n, column-major (J[j·count + r]), every entry written; NULL: not wanted */
     int *arg;    /* count: the minimizers */
     double *buf; /* the workspace (cd_work_size) */
 } Call;
@@ -1035,53 +1082,85 @@ static void screws(const Model *m, Work *w)
             s[4] = u[1];
             s[5] = u[2];
         }
-        for (int i = 0; i < 6; i++) /* and each component twice (jacobian_rows's SSE2 operands) */
-            w->screw[6 * m->n + 12 * j + 2 * i] = w->screw[6 * m->n + 12 * j + 2 * i + 1] = s[i];
+        for (int i = 0; i < 6; i++) /* and each component four times (jacobian_lanes' operands) */
+            for (int l = 0; l < 4; l++)
+                w->screw[6 * m->n + 24 * j + 4 * i + l] = s[i];
     }
 }
 
+/* Jacobian rows k ≥ k0 of points c_k with unit normals g_k (SoA), W rows per vector (GCC and
+   Clang vector extensions: each lane the same IEEE operations in the same order as a row alone):
+   J[j·stride + k] = sign (U_j·(c_k × g_k) + V_j·g_k) for lo ≤ j < hi, the screw components read
+   from their four copies (screws). With whole, only whole vectors (k + W ≤ count); otherwise up to
+   count, the last vector's lanes beyond count reading the operands' padding and not stored. Returns
+   the first row not done. */
+#define JACOBIAN_LANES(W)                                                                                          \
+    static inline __attribute__((always_inline)) int jacobian_lanes_##W(                                           \
+        const Work *w, int k, int count, int whole, const double *restrict cx, const double *restrict cy,          \
+        const double *restrict cz, const double *restrict gx, const double *restrict gy, const double *restrict gz, \
+        int lo, int hi, double sign, double *restrict J, long stride)                                              \
+    {                                                                                                              \
+        typedef double V __attribute__((vector_size(8 * (W))));                                                    \
+        V sg = (V){0.0} + sign;                                                                                    \
+        for (; whole ? k + (W) <= count : k < count; k += (W)) {                                                   \
+            V CX, CY, CZ, GX, GY, GZ;                                                                              \
+            memcpy(&CX, cx + k, sizeof CX);                                                                        \
+            memcpy(&CY, cy + k, sizeof CY);                                                                        \
+            memcpy(&CZ, cz + k, sizeof CZ);                                                                        \
+            memcpy(&GX, gx + k, sizeof GX);                                                                        \
+            memcpy(&GY, gy + k, sizeof GY);                                                                        \
+            memcpy(&GZ, gz + k, sizeof GZ);                                                                        \
+            V MX = CY * GZ - CZ * GY, MY = CZ * GX - CX * GZ, MZ = CX * GY - CY * GX;                              \
+            for (int j = lo; j < hi; j++) {                                                                        \
+                const double *s = w->screw + 6 * w->n + 24 * j; /* each component four times */                    \
+                V S0, S1, S2, S3, S4, S5;                                                                          \
+                memcpy(&S0, s, sizeof S0);                                                                         \
+                memcpy(&S1, s + 4, sizeof S1);                                                                     \
+                memcpy(&S2, s + 8, sizeof S2);                                                                     \
+                memcpy(&S3, s + 12, sizeof S3);                                                                    \
+                memcpy(&S4, s + 16, sizeof S4);                                                                    \
+                memcpy(&S5, s + 20, sizeof S5);                                                                    \
+                V row = S0 * MX + S1 * MY;                                                                         \
+                row = row + S2 * MZ;                                                                               \
+                row = row + S3 * GX;                                                                               \
+                row = row + S4 * GY;                                                                               \
+                row = (row + S5 * GZ) * sg;                                                                        \
+                if (k + (W) <= count)                                                                              \
+                    memcpy(J + j * stride + k, &row, sizeof row);                                                  \
+                else                                                                                               \
+                    for (int l = 0; k + l < count; l++)                                                            \
+                        J[j * stride + k + l] = row[l];                                                            \
+            }                                                                                                      \
+        }                                                                                                          \
+        return k;                                                                                                  \
+    }
+
+#ifdef __AVX2__
+JACOBIAN_LANES(4)
+#endif
+#ifdef __SSE2__
+JACOBIAN_LANES(2)
+#else
+JACOBIAN_LANES(1)
+#endif
+
 /* Jacobian rows k < count of points c_k with unit normals g_k (SoA, padded to an even count):
-   J[j·stride + k] = sign (U_j·(c_k × g_k) + V_j·g_k) for lo ≤ j < hi. Two rows at a time in SSE2
-   registers where the compiler has them, the plain loop otherwise (the same operations in the
-   same order: one row alone comes out as it does beside another). */
+   J[j·stride + k] = sign (U_j·(c_k × g_k) + V_j·g_k) for lo ≤ j < hi. Four rows at a time in
+   AVX2 registers (the AVX2 build), then two at a time in SSE2 registers where the compiler has
+   them, one at a time otherwise (the same operations in the same order: one row alone comes out
+   as it does beside others). */
 static void jacobian_rows(const Work *w, int count, const double *restrict cx, const double *restrict cy,
                           const double *restrict cz, const double *restrict gx, const double *restrict gy,
                           const double *restrict gz, int lo, int hi, double sign, double *restrict J, long stride)
 {
+    int k = 0;
+#ifdef __AVX2__
+    k = jacobian_lanes_4(w, k, count, 1, cx, cy, cz, gx, gy, gz, lo, hi, sign, J, stride);
+#endif
 #ifdef __SSE2__
-    __m128d sg = _mm_set1_pd(sign);
-    for (int k = 0; k < count; k += 2) {
-        __m128d CX = _mm_loadu_pd(cx + k), CY = _mm_loadu_pd(cy + k), CZ = _mm_loadu_pd(cz + k);
-        __m128d GX = _mm_loadu_pd(gx + k), GY = _mm_loadu_pd(gy + k), GZ = _mm_loadu_pd(gz + k);
-        __m128d MX = _mm_sub_pd(_mm_mul_pd(CY, GZ), _mm_mul_pd(CZ, GY));
-        __m128d MY = _mm_sub_pd(_mm_mul_pd(CZ, GX), _mm_mul_pd(CX, GZ));
-        __m128d MZ = _mm_sub_pd(_mm_mul_pd(CX, GY), _mm_mul_pd(CY, GX));
-        for (int j = lo; j < hi; j++) {
-            const double *s = w->screw + 6 * w->n + 12 * j; /* each component twice */
-            __m128d row = _mm_add_pd(_mm_mul_pd(_mm_loadu_pd(s), MX), _mm_mul_pd(_mm_loadu_pd(s + 2), MY));
-            row = _mm_add_pd(row, _mm_mul_pd(_mm_loadu_pd(s + 4), MZ));
-            row = _mm_add_pd(row, _mm_mul_pd(_mm_loadu_pd(s + 6), GX));
-            row = _mm_add_pd(row, _mm_mul_pd(_mm_loadu_pd(s + 8), GY));
-            row = _mm_mul_pd(_mm_add_pd(row, _mm_mul_pd(_mm_loadu_pd(s + 10), GZ)), sg);
-            if (k + 1 < count)
-                _mm_storeu_pd(J + j * stride + k, row);
-            else
-                _mm_store_sd(J + j * stride + k, row);
-        }
-    }
+    jacobian_lanes_2(w, k, count, 0, cx, cy, cz, gx, gy, gz, lo, hi, sign, J, stride);
 #else
-    for (int k = 0; k < count; k++) {
-        double mx = cy[k] * gz[k] - cz[k] * gy[k], my = cz[k] * gx[k] - cx[k] * gz[k];
-        double mz = cx[k] * gy[k] - cy[k] * gx[k];
-        for (int j = lo; j < hi; j++) {
-            const double *s = w->screw + 6 * j;
-            double row = s[0] * mx + s[1] * my;
-            row = row + s[2] * mz;
-            row = row + s[3] * gx[k];
-            row = row + s[4] * gy[k];
-            J[j * stride + k] = (row + s[5] * gz[k]) * sign;
-        }
-    }
+    jacobian_lanes_1(w, k, count, 0, cx, cy, cz, gx, gy, gz, lo, hi, sign, J, stride);
 #endif
 }
 
@@ -1107,15 +1186,25 @@ static inline void finish(const Model *m, Work *w, const Call *c, int r, int e, 
     c->arg[r] = best->arg;
     if (best->arg >= 0)
         w->warm[e] = best->arg + 1;
-    if (jac && c->J && best->arg >= 0)
-        pair_row(m, w, best->arg, best->g, c->J + r, rows);
+    if (jac && c->J) { /* every entry of row r once: the minimizer's columns, 0 elsewhere */
+        int lo = 0, hi = 0, src;
+        double sign;
+        if (best->arg >= 0) {
+            pair_columns(m, best->arg, &lo, &hi, &src, &sign);
+            pair_row(m, w, best->arg, best->g, c->J + r, rows);
+        }
+        for (int j = 0; j < m->n; j++)
+            if (j < lo || j >= hi)
+                c->J[(long)j * rows + r] = 0.0;
+    }
 }
 
 /* Supporting-plane bounds of one body's spheres (c_i, r_i), i < na, against K objects side by
    side, in single precision: b_ki = a_k + g_k·c_i − r_i, stored at bound[i K + k], with per
    object the least bound least[k] and the first sphere attaining it arg[k]. The spheres come as
-   sp[20 i …] = (x ×4, y ×4, z ×4, r ×4, i ×4); the objects four at a time in SSE2 registers where
-   the compiler has them (x86-64 always does; the plain loop is the same arithmetic). K is a
+   sp[20 i …] = (x ×4, y ×4, z ×4, r ×4, i ×4); the objects eight at a time in AVX2 registers
+   (the AVX2 build), then four at a time in SSE2 registers where the compiler has them (x86-64
+   always does; the plain loop is the same arithmetic: each lane rounds as it does). K is a
    multiple of 4. The bounds only choose which rows are evaluated in double precision (world_run
    allows for their rounding: plane_margin). */
 static __attribute__((noinline)) void plane_bounds(int na, int K, const float *restrict sp, const float *restrict a,
@@ -1123,8 +1212,27 @@ static __attribute__((noinline)) void plane_bounds(int na, int K, const float *r
                                                    const float *restrict gz, float *restrict bound,
                                                    float *restrict least, float *restrict arg)
 {
+    int k = 0;
+#ifdef __AVX2__
+    for (; k + 7 < K; k += 8) { /* eight objects per register: each lane the same operations */
+        __m256 A = _mm256_loadu_ps(a + k), X = _mm256_loadu_ps(gx + k), Y = _mm256_loadu_ps(gy + k);
+        __m256 Z = _mm256_loadu_ps(gz + k), lo = _mm256_set1_ps(INFINITY), at = _mm256_setzero_ps();
+        for (int i = 0; i < na; i++) {
+            const float *t = sp + 20 * i;
+            __m256 cx = _mm256_broadcast_ss(t), cy = _mm256_broadcast_ss(t + 4), cz = _mm256_broadcast_ss(t + 8);
+            __m256 v = _mm256_add_ps(_mm256_add_ps(A, _mm256_mul_ps(X, cx)), _mm256_mul_ps(Y, cy));
+            v = _mm256_sub_ps(_mm256_add_ps(v, _mm256_mul_ps(Z, cz)), _mm256_broadcast_ss(t + 12));
+            __m256 less = _mm256_cmp_ps(v, lo, _CMP_LT_OQ);
+            _mm256_storeu_ps(bound + (long)i * K + k, v);
+            at = _mm256_blendv_ps(at, _mm256_broadcast_ss(t + 16), less);
+            lo = _mm256_min_ps(v, lo);
+        }
+        _mm256_storeu_ps(least + k, lo);
+        _mm256_storeu_ps(arg + k, at);
+    }
+#endif
 #ifdef __SSE2__
-    for (int k = 0; k < K; k += 4) {
+    for (; k < K; k += 4) {
         __m128 A = _mm_loadu_ps(a + k), X = _mm_loadu_ps(gx + k), Y = _mm_loadu_ps(gy + k);
         __m128 Z = _mm_loadu_ps(gz + k), lo = _mm_set1_ps(INFINITY), at = _mm_setzero_ps();
         for (int i = 0; i < na; i++) {
@@ -1140,7 +1248,7 @@ static __attribute__((noinline)) void plane_bounds(int na, int K, const float *r
         _mm_storeu_ps(arg + k, at);
     }
 #else
-    for (int k = 0; k < K; k++) {
+    for (; k < K; k++) {
         float lo = INFINITY, at = 0.0f;
         for (int i = 0; i < na; i++) {
             const float *t = sp + 20 * i;
@@ -1159,8 +1267,18 @@ static __attribute__((noinline)) void plane_bounds(int na, int K, const float *r
 static __attribute__((noinline)) void bound_hits(int na, int K, const float *restrict bound, const float *restrict thr,
                                                  int *restrict hit)
 {
+    int k = 0;
+#ifdef __AVX2__
+    for (; k + 7 < K; k += 8) {
+        __m256 t = _mm256_loadu_ps(thr + k);
+        __m256i count = _mm256_setzero_si256();
+        for (int i = 0; i < na; i++)
+            count = _mm256_sub_epi32(count, _mm256_castps_si256(_mm256_cmp_ps(_mm256_loadu_ps(bound + (long)i * K + k), t, _CMP_LE_OQ)));
+        _mm256_storeu_si256((__m256i *)(hit + k), count);
+    }
+#endif
 #ifdef __SSE2__
-    for (int k = 0; k < K; k += 4) {
+    for (; k < K; k += 4) {
         __m128 t = _mm_loadu_ps(thr + k);
         __m128i count = _mm_setzero_si128(); /* a lane's mask is −1 where the bound is ≤ thr */
         for (int i = 0; i < na; i++)
@@ -1168,7 +1286,7 @@ static __attribute__((noinline)) void bound_hits(int na, int K, const float *res
         _mm_storeu_si128((__m128i *)(hit + k), count);
     }
 #else
-    for (int k = 0; k < K; k++) {
+    for (; k < K; k++) {
         hit[k] = 0;
         for (int i = 0; i < na; i++)
             hit[k] += bound[(long)i * K + k] <= thr[k];
@@ -1188,6 +1306,114 @@ static inline double plane_margin(double a, const double *g, double cmax, double
     return 0x1p-20 * (fabs(a) + (fabs(g[0]) + fabs(g[1]) + fabs(g[2])) * cmax + rmax);
 }
 
+/* The world solids' table (Work.tab): pose and dims of solid k at tab[c K + k], c < 15, and
+   tab[15 K + k] = 1 for a box (0 otherwise), for the lanes of world_run. */
+static void solid_table(const Model *m, Work *w)
+{
+    int K = m->n_solids;
+    for (int k = 0; k < K; k++) {
+        const double *T = m->solid_pose + 12 * k, *h = m->solid_dims + 3 * k;
+        for (int c = 0; c < 12; c++)
+            w->tab[c * K + k] = T[c];
+        for (int c = 0; c < 3; c++)
+            w->tab[(12 + c) * K + k] = h[c];
+        w->tab[15 * K + k] = m->solid_kind[k] == BOX ? 1.0 : 0.0;
+    }
+}
+
+/* GCC vectorizes a loop of selects only when it may compute both sides of each (with
+   -fno-trapping-math: the operations not taken may raise floating-point flags, which nothing
+   here reads; the values computed are the same IEEE operations either way). */
+#if defined(__GNUC__) && !defined(__clang__)
+#define LANES_OPT __attribute__((optimize("no-trapping-math")))
+#else
+#define LANES_OPT
+#endif
+
+/* φ and its unit gradient in the base frame at the points (px, py, pz)[l], l < count, of boxes
+   and cylinders side by side: lane l's solid has pose t[c ld + l] (c < 12: the rotation, then
+   the translation), dims t[(12 + c) ld + l] and is a box where t[15 ld + l] ≠ 0, a cylinder
+   elsewhere. The same operations in the same order as world_row (mat_t_vec, point_distance,
+   mat_vec), so the same bits, but branch-free, so that the compiler vectorizes the loop (two
+   lanes per SSE2 register, four per AVX2 register). A lane of another kind gets a meaningless
+   value (the caller evaluates those alone). */
+static inline __attribute__((always_inline)) LANES_OPT void lanes_of(int kinds, int count, const double *restrict t,
+                                                                long ld, const double *restrict px,
+                                                                const double *restrict py,
+                                                                const double *restrict pz, double *restrict phi,
+                                                                double *restrict gx, double *restrict gy,
+                                                                double *restrict gz)
+{
+    for (int l = 0; l < count; l++) {
+        const double *T = t + l;
+        double r0 = px[l] - T[9 * ld], r1 = py[l] - T[10 * ld], r2 = pz[l] - T[11 * ld];
+        double x0 = T[0] * r0 + T[3 * ld] * r1 + T[6 * ld] * r2;
+        double x1 = T[ld] * r0 + T[4 * ld] * r1 + T[7 * ld] * r2;
+        double x2 = T[2 * ld] * r0 + T[5 * ld] * r1 + T[8 * ld] * r2;
+        double h0 = T[12 * ld], h1 = T[13 * ld], h2 = T[14 * ld];
+        int box = kinds == 1 ? 1 : (kinds == 2 ? 0 : T[15 * ld] != 0.0);
+        /* box (point_distance's BOX); every operation computed, then the pieces selected */
+        double ex = fabs(x0) - h0, ey = fabs(x1) - h1, ez = fabs(x2) - h2;
+        int f1 = ey > ex;
+        double worst = f1 ? ey : ex;
+        int f2 = ez > worst;
+        worst = f2 ? ez : worst;
+        int f0 = !(f1 | f2);
+        f1 = f1 & !f2;
+        double qx = ex > 0.0 ? ex : 0.0, qy = ey > 0.0 ? ey : 0.0, qz = ez > 0.0 ? ez : 0.0;
+        double out = sqrt(qx * qx + qy * qy + qz * qz);
+        int outside = worst > 0.0;
+        double inv = 1.0 / (outside ? out : 1.0);
+        double ox = (x0 < 0.0 ? -ex : ex) * inv, oy = (x1 < 0.0 ? -ey : ey) * inv, oz = (x2 < 0.0 ? -ez : ez) * inv;
+        double sx = x0 < 0.0 ? -1.0 : 1.0, sy = x1 < 0.0 ? -1.0 : 1.0, sz = x2 < 0.0 ? -1.0 : 1.0;
+        double bx = outside ? (ex > 0.0 ? ox : 0.0) : (f0 ? sx : 0.0);
+        double by = outside ? (ey > 0.0 ? oy : 0.0) : (f1 ? sy : 0.0);
+        double bz = outside ? (ez > 0.0 ? oz : 0.0) : (f2 ? sz : 0.0);
+        double bphi = outside ? out : worst;
+        /* cylinder (point_distance's CYLINDER) */
+        double rho = sqrt(x0 * x0 + x1 * x1), irho = rho > 0.0 ? rho : 1.0;
+        double dx = x0 / irho, dy = x1 / irho;
+        double ux = rho > 0.0 ? dx : 1.0, uy = rho > 0.0 ? dy : 0.0;
+        double er = rho - h0, ez2 = fabs(x2) - h1;
+        double a = er > 0.0 ? er : 0.0, b = ez2 > 0.0 ? ez2 : 0.0, cout = sqrt(a * a + b * b);
+        int coutside = (er > 0.0) | (ez2 > 0.0), side = er >= ez2;
+        double cden = coutside ? cout : 1.0;
+        double kx = a * ux / cden, ky = a * uy / cden, kz = sz * b / cden;
+        double cx = coutside ? kx : (side ? ux : 0.0);
+        double cy = coutside ? ky : (side ? uy : 0.0);
+        double cz = coutside ? kz : (side ? 0.0 : sz);
+        double cphi = coutside ? cout : (side ? er : ez2);
+        double g0 = box ? bx : cx, g1 = box ? by : cy, g2 = box ? bz : cz;
+        phi[l] = box ? bphi : cphi;
+        gx[l] = T[0] * g0 + T[ld] * g1 + T[2 * ld] * g2;
+        gy[l] = T[3 * ld] * g0 + T[4 * ld] * g1 + T[5 * ld] * g2;
+        gz[l] = T[6 * ld] * g0 + T[7 * ld] * g1 + T[8 * ld] * g2;
+    }
+}
+
+/* lanes_of for runs of boxes only (kinds 1), cylinders only (2) or both (3): the loop of each
+   computes only its kinds' pieces. */
+static __attribute__((noinline)) LANES_OPT void lanes(int kinds, int count, const double *restrict t, long ld,
+                                                      const double *restrict px, const double *restrict py,
+                                                      const double *restrict pz, double *restrict phi,
+                                                      double *restrict gx, double *restrict gy, double *restrict gz)
+{
+    if (kinds == 1)
+        lanes_of(1, count, t, ld, px, py, pz, phi, gx, gy, gz);
+    else if (kinds == 2)
+        lanes_of(2, count, t, ld, px, py, pz, phi, gx, gy, gz);
+    else
+        lanes_of(3, count, t, ld, px, py, pz, phi, gx, gy, gz);
+}
+
+/* 1 where world_run evaluates boxes and cylinders in lanes (the AVX2 build: blends make the
+   branch-free loop pay), 0 where it evaluates every solid alone (the same results). */
+#ifdef __AVX2__
+#define LANES 1
+#else
+#define LANES 0
+#endif
+
 /* The world pairs e0 … e0 + K − 1 (rows r0 … of the call) of one body (spheres a0 … a1 − 1, the
    ball (C, radius) holding them) against objects of one solid each, side by side. φ_k is convex
    and g_k a (sub)gradient of it at C, so φ_k(c_i) − r_i ≥ φ_k(C) + g_k·(c_i − C) − r_i (the
@@ -1195,7 +1421,9 @@ static inline double plane_margin(double a, const double *g, double cmax, double
    φ_k(C) − radius is ≥ far is clipped; the others' planes bound every sphere (plane_bounds, in
    single precision: a bound counts as its value less plane_margin); the sphere of least bound is
    evaluated; then the other spheres whose bound is not above the least distance so far
-   (bound_hits counts them: usually none). */
+   (bound_hits counts them: usually none). In the AVX2 build φ_k and g_k of the boxes and
+   cylinders, at C and at each object's sphere of least bound, come from lanes (four objects
+   per register, the same bits as world_row); any other solid is evaluated alone. */
 static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, int K, int rows, const double *C,
                       double radius)
 {
@@ -1232,19 +1460,50 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
     /* the ball holds the spheres: ‖c_i‖∞ ≤ ‖C‖∞ + radius and r_i ≤ radius (plane_margin) */
     double cmax = fabs(C[0]) > fabs(C[1]) ? fabs(C[0]) : fabs(C[1]);
     cmax = (fabs(C[2]) > cmax ? fabs(C[2]) : cmax) + radius;
+    /* φ_k and g_k at C: boxes and cylinders of frame 0 in lanes, any other solid alone */
+    int NS = m->n_solids, s0 = m->exact_block[5 * e0 + 3], consecutive = 1, alone = 0, kinds = 0;
+    double *lx = w->lane, *ly = lx + E + 8, *lz = ly + E + 8, *lphi = lz + E + 8, *lgx = lphi + E + 8;
+    double *lgy = lgx + E + 8, *lgz = lgy + E + 8, *gathered = lgz + E + 8; /* then 16 × (E + 8) */
     for (int k = 0; k < K; k++) {
-        int solid = m->exact_block[5 * (e0 + k) + 3];
-        const double *T = solid_frame(m, w, solid);
-        double rel[3] = {C[0] - T[9], C[1] - T[10], C[2] - T[11]}, x[3], gl[3], g[3];
-        mat_t_vec(T, rel, x);
-        double phi = point_distance(m, solid, x, gl);
+        int solid = m->exact_block[5 * (e0 + k) + 3], kind = m->solid_kind[solid];
+        consecutive = consecutive && solid == s0 + k;
+        int own = !LANES || (kind != BOX && kind != CYLINDER) || m->solid_joint[solid] != 0;
+        alone += own;
+        kinds |= own ? 0 : (kind == BOX ? 1 : 2);
+    }
+    int lanes4 = (K + 3) & ~3; /* whole registers: the lanes past K compute what nobody reads */
+    for (int k = 0; k < lanes4; k++) {
+        lx[k] = C[0];
+        ly[k] = C[1];
+        lz[k] = C[2];
+    }
+    const double *table = w->tab + s0;
+    long ld = NS;
+    if (!consecutive && alone < K) { /* the run's rows of the table, gathered */
+        ld = E + 8;
+        for (int k = 0; k < K; k++)
+            for (int comp = 0; comp < 16; comp++)
+                gathered[comp * ld + k] = w->tab[comp * NS + m->exact_block[5 * (e0 + k) + 3]];
+        table = gathered;
+    }
+    if (alone < K)
+        lanes(kinds, lanes4, table, ld, lx, ly, lz, lphi, lgx, lgy, lgz);
+    for (int k = 0; k < K; k++) {
+        int solid = m->exact_block[5 * (e0 + k) + 3], kind = m->solid_kind[solid];
+        double g[3] = {lgx[k], lgy[k], lgz[k]}, phi = lphi[k];
+        if (!LANES || (kind != BOX && kind != CYLINDER) || m->solid_joint[solid] != 0) {
+            const double *T = solid_frame(m, w, solid);
+            double rel[3] = {C[0] - T[9], C[1] - T[10], C[2] - T[11]}, x[3], gl[3];
+            mat_t_vec(T, rel, x);
+            phi = point_distance(m, solid, x, gl);
+            mat_vec(T, gl, g);
+        }
         if (phi - radius >= far + BOUND_SLACK) {
             Best none = {far, -1, {0.0, 0.0, 0.0}};
             finish(m, w, c, r0 + k, e0 + k, rows, &none, 0);
             jx[k] = jy[k] = jz[k] = nx[k] = ny[k] = nz[k] = 0.0; /* its row: 0 */
             continue;
         }
-        mat_vec(T, gl, g);
         double base = phi - g[0] * C[0] - g[1] * C[1] - g[2] * C[2];
         a[live] = (float)base;
         gx[live] = (float)g[0];
@@ -1259,14 +1518,29 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
         gx[l] = gy[l] = gz[l] = 0.0f;
     }
     plane_bounds(na, padded, sp, a, gx, gy, gz, bound, least, arg);
+    /* each live object's sphere of least bound: its row, in lanes as above (the points: the
+       spheres' centres; C where there is none) */
     for (int l = 0; l < live; l++) {
-        int e = e0 + (int)which[l], first = (int)arg[l], solid = m->exact_block[5 * e + 3];
+        int k = (int)which[l], first = (int)arg[l];
+        lx[k] = cx[first];
+        ly[k] = cy[first];
+        lz[k] = cz[first];
+    }
+    if (alone < K)
+        lanes(kinds, lanes4, table, ld, lx, ly, lz, lphi, lgx, lgy, lgz);
+    for (int l = 0; l < live; l++) {
+        int k = (int)which[l], e = e0 + k, first = (int)arg[l], solid = m->exact_block[5 * e + 3];
         Best *b = best + l;
         b->least = far;
         b->arg = -1;
         b->g[0] = b->g[1] = b->g[2] = 0.0;
         if ((double)least[l] - margin[l] < far + BOUND_SLACK) {
-            double g[3], dist = world_row(m, w, a0 + first, solid, g);
+            int kind = m->solid_kind[solid];
+            double g[3] = {lgx[k], lgy[k], lgz[k]}, dist;
+            if (!LANES || (kind != BOX && kind != CYLINDER) || m->solid_joint[solid] != 0)
+                dist = world_row(m, w, a0 + first, solid, g);
+            else
+                dist = lphi[k] - rad[first]; /* world_row's d: φ − r_s */
             consider(b, dist, m->exact_proxy[e] + first, g);
         }
         thr[l] = up32(b->least + BOUND_SLACK + margin[l]); /* the threshold: the least so far, or far */
@@ -1277,11 +1551,15 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
     for (int l = 0; l < live; l++) {
         int k = (int)which[l], e = e0 + k, first = (int)arg[l], solid = m->exact_block[5 * e + 3];
         Best *b = best + l;
-        for (int i = 0; hit[l] > 1 && i < na; i++) /* besides the first, a sphere whose bound is ≤ d* */
-            if (i != first && (double)bound[(long)i * padded + l] - margin[l] <= b->least + BOUND_SLACK) {
-                double h[3], d = world_row(m, w, a0 + i, solid, h);
-                consider(b, d, m->exact_proxy[e] + i, h);
-            }
+        if (hit[l] > 1) { /* besides the first, a sphere whose bound is ≤ d* */
+            const float *column = bound + l;
+            double low = margin[l];
+            for (int i = 0; i < na; i++)
+                if (i != first && (double)column[(long)i * padded] - low <= b->least + BOUND_SLACK) {
+                    double h[3], d = world_row(m, w, a0 + i, solid, h);
+                    consider(b, d, m->exact_proxy[e] + i, h);
+                }
+        }
         finish(m, w, c, r0 + k, e, rows, b, 0);
         int at = b->arg >= 0 ? m->pair_a[b->arg] : 0; /* the minimizer's centre and normal (none: 0) */
         jx[k] = b->arg >= 0 ? w->c[at] : 0.0;
@@ -1291,8 +1569,11 @@ static void world_run(const Model *m, Work *w, const Call *c, int r0, int e0, in
         ny[k] = b->g[1];
         nz[k] = b->g[2];
     }
-    if (c->J)
+    if (c->J) { /* the K rows: the columns the body's joints move, 0 beyond */
         jacobian_rows(w, K, jx, jy, jz, nx, ny, nz, 0, m->sphere_joint[a0], 1.0, c->J + r0, rows);
+        for (int j = m->sphere_joint[a0]; j < m->n; j++)
+            memset(c->J + (long)j * rows + r0, 0, (size_t)K * sizeof(double));
+    }
 }
 
 /* The length of the run of rows from r (exact pair e) that world_run evaluates together: the
@@ -1335,10 +1616,10 @@ int cd_signed_distances(const Model *m, const Call *c)
         last[j] = c->q[j];
     }
     last[m->n] = 1.0;
-    if (c->J) {
-        memset(c->J, 0, (size_t)rows * m->n * sizeof(double));
+    if (c->J) /* J is written entry by entry (finish, world_run): no zeroing first */
         screws(m, &w);
-    }
+    if (LANES)
+        solid_table(m, &w);
     int S = m->n_spheres;
     for (int i = 0; i < S; i++) { /* the spheres in single precision (self_minimum's filter) */
         w.cf[i] = (float)w.c[i];
@@ -1759,4 +2040,30 @@ void cd_screen_batch(const Model *m, int M, const double *Q, double margin, sign
         kinematics(m, q, &w, 0, 1);
         status[k] = (signed char)screen(m, &w, margin, NULL, NULL, NULL);
     }
+}
+
+/* -- which build runs: the loader's choice between this file's two builds --------------------- */
+
+/* 1 when this CPU and its operating system run AVX2 code (x86-64 only; 0 elsewhere): the loader
+   (distance.py, library) then takes the build with -mavx2 -ffp-contract=off, whose results are
+   bit for bit this build's (the same IEEE operations in the same order: wider encodings, no
+   fused multiply-add). */
+int cd_cpu_avx2(void)
+{
+#if defined(__x86_64__) && defined(__GNUC__)
+    __builtin_cpu_init();
+    return __builtin_cpu_supports("avx2") ? 1 : 0;
+#else
+    return 0;
+#endif
+}
+
+/* 1 when this library was compiled for AVX2 (the build the loader takes on such CPUs), else 0. */
+int cd_built_avx2(void)
+{
+#ifdef __AVX2__
+    return 1;
+#else
+    return 0;
+#endif
 }
