@@ -54,7 +54,6 @@ def accuracy(q) -> float:
     return 1e-9 + 2e-15 / math.sin(q[3]) ** 2
 
 
-@pytest.mark.xfail(strict=True, reason=END)
 def test_own_branch_holds_q(solver):
     q = np.array(OWN_BRANCH)
     assert np.all(q >= LO) and np.all(q <= HI)
@@ -80,7 +79,6 @@ def test_nearest_is_q(solver, name):
     nearest_is_q(solver, np.array(NEAREST[name]))
 
 
-@pytest.mark.xfail(strict=True, reason=LOSS)
 @pytest.mark.parametrize("name", sorted(OPEN))
 def test_nearest_is_q_open(solver, name):
     nearest_is_q(solver, np.array(OPEN[name]))

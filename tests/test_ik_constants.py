@@ -37,6 +37,8 @@ PAIRS = [
     ("COND_GAIN", closed_form.COND_GAIN),
     ("SNAP_GAIN", closed_form.SNAP_GAIN),
     ("COND_CAP", closed_form.COND_CAP),
+    ("BAND_SPAN", closed_form.BAND_SPAN),
+    ("BAND_POSE", closed_form.BAND_POSE),
     ("WRAP_SLACK", closed_form._WRAP_SLACK),
     ("ULP", closed_form._ULP),
     ("EPS", closed_form._EPS),

@@ -58,6 +58,8 @@ __all__ = [
     "StretchedFamily",
     "branch_scalar",
     "fold_member",
+    "is_banded",
+    "pose_band",
     "is_fold",
     "pair_margin",
     "scanned_margin",
@@ -88,6 +90,14 @@ _ULP = 2.220446049250313e-16  # the spacing of doubles at 1.0
 # error by sin θ4 (measured ≤ 3 ε / (sin δ sin θ4)): where θ2 is within SNAP_GAIN ε / sin δ of
 # a limit it is taken on that limit, and θ3, θ5 follow from it to ~ε / sin θ4
 SNAP_GAIN = 4.0
+# near the fold (δ small) and the stretched elbow (θ4 small) at once, every δ' of the band
+# |cos δ' − k/r| ≤ 1e-14 closes the chain to rounding while θ3, θ5 turn across it by about
+# (δ_max − δ_min) l_u / (l_f sin θ4): where that exceeds BAND_SPAN the band is searched
+# (:func:`is_banded`, :func:`fold_member`) instead of trusting the one computed δ
+BAND_SPAN = 1e-11  # rad
+# the band searched is narrowed to the pose error BAND_POSE next to the stretched elbow (see
+# :func:`pose_band`): a tenth of the answers' check (1e-9 m)
+BAND_POSE = 1e-10  # m
 
 
 def conditioned_tol(s4: float) -> float:
@@ -105,7 +115,8 @@ def clip_to_limits(q, lower, upper) -> list[float]:
 
     Where θ3 or θ5 is outside its range, (θ3, θ5) moves along θ3 − θ5 (their sum Σ kept) to the
     nearest point within both ranges, θ3 ∈ [max(l3, Σ − u5), min(u3, Σ − l5)], when there is
-    one (else θ3 is clipped and θ5 = Σ − θ3 clipped: Σ changes by its own excess only). Near
+    one (else, Σ outside [l3 + l5, u3 + u5], both on the limits Σ passes: Σ changes by its own
+    excess only). Near
     the stretched elbow the two turn about nearly one axis, the closed form's error lies along
     θ3 − θ5 (both can be outside, on opposite sides), and a move δ along it changes the pose
     by δ · 2 sin(θ4 / 2) ≤ δ instead of δ (plain clipping; used for θ4 ≥ 60°).
@@ -114,8 +125,8 @@ def clip_to_limits(q, lower, upper) -> list[float]:
     if q[3] < math.pi / 3 and (x[2] != q[2] or x[4] != q[4]):
         total = q[2] + q[4]
         a, b = max(lower[2], total - upper[4]), min(upper[2], total - lower[4])
-        if a <= b:
-            x[2] = min(max(q[2], a), b)
+        # a > b: Σ is outside [l3 + l5, u3 + u5], both go to the limits it passes
+        x[2] = min(max(q[2], a), b) if a <= b else (lower[2] if total < lower[2] + lower[4] else upper[2])
         x[4] = min(max(total - x[2], lower[4]), upper[4])
     return x
 
@@ -256,7 +267,7 @@ def solve_scalar(lengths, lower, upper, w, R, th1: float, *, q_ref=None, weights
     ``lengths`` = (l_s, l_u, l_f); ``lower``/``upper`` sequences of 7 floats; ``w`` the
     wrist (3 floats); ``R`` the hand rotation as nested 3×3 floats (rows). At a fold of
     the branches (:func:`is_fold`) each branch's row is :func:`fold_member`'s (``q_ref``,
-    ``weights`` passed on).
+    ``weights`` passed on), and so where δ's band moves θ3 and θ5 (:func:`is_banded`).
     """
     tol = LIMIT_TOL
     if th1 < lower[0] - tol or th1 > upper[0] + tol:
@@ -266,10 +277,10 @@ def solve_scalar(lengths, lower, upper, w, R, th1: float, *, q_ref=None, weights
     if elbow is None or elbow[6] > upper[3] + tol:
         return []
     th4 = elbow[6]
-    fold = is_fold(elbow)
+    fold = is_fold(elbow) or is_banded(lengths, elbow)
     out = []
     for s in (0, 1):
-        if fold:  # the branches meet: the member of the band within the limits
+        if fold:  # the branches meet, or the band moves θ3, θ5: the member of the band within the limits
             q, inside = fold_member(lengths, lower, upper, w, R, elbow, th1, s, q_ref=q_ref, weights=weights)
             if inside:
                 out.append(clip_to_limits(q, lower, upper))
@@ -292,12 +303,13 @@ def branch_scalar(
     the branch does not exist. θ2, θ3, θ5 are wrapped as in :func:`solve_scalar` (same
     arguments), so the values are continuous in θ1 wherever they are within the limits.
     With ``upper`` (and optionally ``q_ref``, ``weights``), at a fold of the branches
-    (:func:`is_fold`) the member of :func:`fold_member` instead of the computed δ's.
+    (:func:`is_fold`) or a banded elbow (:func:`is_banded`) the member of :func:`fold_member`
+    instead of the computed δ's.
     """
     elbow = _elbow(lengths, w, th1)
     if elbow is None:
         return None
-    if upper is not None and is_fold(elbow):
+    if upper is not None and (is_fold(elbow) or is_banded(lengths, elbow)):
         return fold_member(lengths, lower, upper, w, R, elbow, th1, s, q_ref=q_ref, weights=weights)[0]
     d = None if upper is None else snapped_delta(elbow, s, lower, upper)
     th2, th3, th5, th6, th7 = _forearm_and_wrist(lengths, w, R, elbow, s, lower, None, d)
@@ -314,6 +326,34 @@ def is_fold(elbow) -> bool:
     return lo == 0.0 or hi == math.pi
 
 
+def is_banded(lengths, elbow) -> bool:
+    """Say whether δ's band moves θ3 and θ5 by more than BAND_SPAN: (δ_max − δ_min) l_u > BAND_SPAN l_f s4.
+
+    Next to the fold and the stretched elbow at once (sin δ sin θ4 ≲ 2e-3) the computed δ is
+    one point of a band whose members all close the chain to rounding (|cos δ' − k/r| ≤
+    1e-14), while θ3 and θ5 (atan2 of numbers of size sin θ4) turn across it by about
+    (δ_max − δ_min) l_u / (l_f sin θ4) [rad]: the pose fixes them only that well at this θ1.
+    """
+    lo, hi = elbow[9]
+    return (hi - lo) * lengths[1] > BAND_SPAN * lengths[2] * elbow[5]
+
+
+def pose_band(lengths, elbow) -> tuple[float, float]:
+    """Return the δ' [rad] whose members miss the pose by at most BAND_POSE: |cos δ' − k/r| ≤ h.
+
+    h = min(1e-14, BAND_POSE l_f sin θ4 / (l_u + l_f)²). A member at δ' puts the elbow off the
+    forearm's sphere by e = r |cos δ' − cos δ*| along the upper arm (δ* the exact δ), and
+    next to the stretched elbow the wrist then moves sideways by e (l_u + l_f) / (l_f sin θ4)
+    [m] (r ≤ l_u + l_f): so every member of this band reproduces the position to BAND_POSE
+    plus the closed form's own error (the orientation is solved by θ5, θ6, θ7 for each member).
+    h < 1e-14 only where sin θ4 < 1.2e-4 (Table I lengths).
+    """
+    _, lu, lf = lengths
+    h = min(_EPS, BAND_POSE * lf * elbow[5] / ((lu + lf) * (lu + lf)))
+    cd = elbow[12]
+    return math.acos(min(1.0, cd + h)), math.acos(max(-1.0, cd - h))
+
+
 def within_limits(q, lower, upper) -> bool:
     """Say whether q (7 angles) is within the limits.
 
@@ -327,16 +367,21 @@ def within_limits(q, lower, upper) -> bool:
 
 
 def fold_member(lengths, lower, upper, w, R, elbow, th1: float, s: int, *, q_ref=None, weights=None):
-    """Branch s at a fold (:func:`is_fold`): the member of δ's band within the limits, and whether it is.
+    """Branch s at a fold or a banded elbow: the member of δ's band within the limits, and whether it is.
 
     Every δ' in the band [δ_min, δ_max] (|cos δ' − k/r| ≤ 1e-14, about 1.4e-7 rad wide at a
-    fold) closes the chain to r |cos δ' − k/r| ≤ 1e-14 r: θ2 = γ + σδ' and the angles that
-    follow from it reproduce the pose to rounding, while the computed δ is one arbitrary
-    point of the band (2e-8 … 1e-7 from the exact one). The candidates: the computed δ,
-    the δ' that put θ2 on either limit, the band's ends, and with ``q_ref`` the minimizer
-    of D = Σ_j w_j (q_j − q_ref,j)² (q is linear in δ' across the band), each clamped into
-    the band. Returns (q (7 floats), within): the first candidate within the limits (with
-    ``q_ref``, the one of least D), else the computed δ's.
+    fold, :func:`is_fold`; 1e-14 / sin δ elsewhere) closes the chain to r |cos δ' − k/r| ≤
+    1e-14 r: θ2 = γ + σδ' and the angles that follow from it reproduce the pose to rounding,
+    while the computed δ is one arbitrary point of the band (2e-8 … 1e-7 from the exact one at
+    a fold; ~ε / sin δ elsewhere, which θ3 and θ5 divide by sin θ4). The candidates: the
+    computed δ (:func:`snapped_delta`'s off a fold, as the regular path), the δ' that put θ2
+    on either limit, the band's ends, with ``q_ref`` the minimizer of D = Σ_j w_j (q_j −
+    q_ref,j)² (q is linear in δ' across the band; q − q_ref taken within a half-turn), each
+    clamped into the band, and :func:`_band_candidates`' (off a fold first: where their
+    linear model has no δ' within the limits, no member is). The band is narrowed to
+    :func:`pose_band` next to the stretched elbow. Returns
+    (q (7 floats), within): the first candidate within the limits (with ``q_ref``, the one of
+    least D), else the computed δ's.
     """
     th4, gamma, _, (d_lo, d_hi) = elbow[6:10]
     sig = 1.0 if s == 0 else -1.0
@@ -345,26 +390,112 @@ def fold_member(lengths, lower, upper, w, R, elbow, th1: float, s: int, *, q_ref
         th2, th3, th5, th6, th7 = _forearm_and_wrist(lengths, w, R, elbow, s, lower, None, d)
         return [th1, th2, th3, th4, th5, th6, th7]
 
-    ds: list[float | None] = [None]  # the computed δ (its cos and sin from k/r)
-    for lim in (lower[1], upper[1]):
-        ds.append(min(max(sig * ((lim - gamma + math.pi) % _TWO_PI - math.pi), d_lo), d_hi))
-    ds += [d_lo, d_hi]
-    qs = [member(d) for d in ds]
+    fold = is_fold(elbow)
+    d0 = None if fold else snapped_delta(elbow, s, lower, upper)
+    d_lo, d_hi = pose_band(lengths, elbow)
+    wts = [1.0] * 7 if weights is None else weights
+    qs = [member(d0)]  # the computed δ (its cos and sin from k/r, unless snapped)
+    if q_ref is None and within_limits(qs[0], lower, upper):
+        return qs[0], True
+    band: list = []
+    if not fold and d_hi > d_lo:  # off a fold the linear model first: no range, no member within
+        start = elbow[8] if d0 is None else d0
+        band, found = _band_candidates(
+            member, qs[0], start, d_lo, d_hi, lower, upper, q_ref=q_ref, weights=wts
+        )
+        qs += band
+        if q_ref is None and band and within_limits(band[-1], lower, upper):
+            return band[-1], True
+        if q_ref is None and not found:
+            return qs[0], False
+    ds = [min(max(sig * _turn(lim - gamma), d_lo), d_hi) for lim in (lower[1], upper[1])]
+    ends = [member(d) for d in ds + [d_lo, d_hi]]
+    qs += ends
     if q_ref is not None and d_hi > d_lo:
-        wts = [1.0] * 7 if weights is None else weights
-        a, b = qs[3], qs[4]
-        g = [((y - x + math.pi) % _TWO_PI - math.pi) / (d_hi - d_lo) for x, y in zip(a, b, strict=True)]
+        a, b = ends[2], ends[3]
+        g = [_turn(y - x) / (d_hi - d_lo) for x, y in zip(a, b, strict=True)]
         den = sum(c * gj * gj for c, gj in zip(wts, g, strict=True))
         if den > 0.0:
-            num = sum(c * gj * (x - r) for c, gj, x, r in zip(wts, g, a, q_ref, strict=True))
+            num = sum(c * gj * _turn(x - r) for c, gj, x, r in zip(wts, g, a, q_ref, strict=True))
             qs.append(member(min(max(d_lo - num / den, d_lo), d_hi)))
+    if fold and d_hi > d_lo:
+        qs += _band_candidates(member, qs[0], elbow[8], d_lo, d_hi, lower, upper, q_ref=q_ref, weights=wts)[0]
     inside = [within_limits(q, lower, upper) for q in qs]
     dist = [0.0] * len(qs)  # without q_ref: the first candidate within the limits
     if q_ref is not None:
-        wts = [1.0] * 7 if weights is None else weights
         dist = [sum(c * (x - r) ** 2 for c, x, r in zip(wts, q, q_ref, strict=True)) for q in qs]
     i = min(range(len(qs)), key=lambda j: (not inside[j], dist[j], j))
     return qs[i], inside[i]
+
+
+def _band_candidates(member, q0, d0: float, d_lo: float, d_hi: float, lower, upper, *, q_ref, weights):
+    """Members of δ's band [δ_min, δ_max] found on the local linear model q(δ') ≈ q0 + g (δ' − δ0).
+
+    g [rad/rad] is the secant slope over h = (δ_max − δ_min)/32 from δ0 (q0 = member(δ0)). Every
+    joint's limits, and θ3 + θ5's, are linear in δ' on that model: their common range, within
+    half LIMIT_TOL (else θ3's and θ5's :func:`conditioned_tol` too), gives the member nearest
+    δ0 within the limits, re-linearized once through it when its own evaluation is outside;
+    with ``q_ref`` also the model's minimizer of D = Σ_j w_j (q_j − q_ref,j)² clamped into
+    that range (into the band where it is empty). Returns (the members (lists of 7 angles),
+    whether the model has a range within the limits); the last member is the one found
+    nearest δ0, when there is one.
+    """
+    h = (d_hi - d_lo) / 32.0
+    d1 = d0 + h if d0 + h <= d_hi else d0 - h
+    out: list = []
+    for _ in range(2):  # once more through the member found when its evaluation is outside
+        q1 = member(d1)
+        g = [_turn(y - x) / (d1 - d0) for x, y in zip(q0, q1, strict=True)]
+        span = _linear_range(q0, g, d0, d_lo, d_hi, lower, upper)
+        if q_ref is not None:
+            den = sum(c * gj * gj for c, gj in zip(weights, g, strict=True))
+            if den > 0.0:
+                num = sum(c * gj * _turn(x - r) for c, gj, x, r in zip(weights, g, q0, q_ref, strict=True))
+                lo, hi = (d_lo, d_hi) if span is None else span
+                out.append(member(min(max(d0 - num / den, lo), hi)))
+        if span is None:
+            return out, False
+        d = min(max(d0, span[0]), span[1])
+        if d == d0:
+            return out, True
+        q = member(d)
+        out.append(q)
+        if within_limits(q, lower, upper):
+            return out, True
+        d1 = d
+    return out, True
+
+
+def _turn(x: float) -> float:
+    """X [rad] moved by whole turns into [−π, π)."""
+    return (x + math.pi) % _TWO_PI - math.pi
+
+
+def _linear_range(q0, g, d0: float, d_lo: float, d_hi: float, lower, upper) -> tuple[float, float] | None:
+    """Return the δ' ⊂ [δ_min, δ_max] where q0 + g (δ' − δ0) is within the limits, or None.
+
+    θ2, θ3, θ5, θ6, θ7 within half LIMIT_TOL and θ3 + θ5 within half LIMIT_TOL of
+    [l3 + l5, u3 + u5] (each angle taken within a half-turn of its range's middle); where that
+    range is empty, θ3's and θ5's tolerance widened by :func:`conditioned_tol` at θ4 = q0[3].
+    """
+    x = list(q0)
+    for j in (1, 2, 4, 5, 6):
+        x[j] = _centered(q0[j], lower[j], upper[j])
+    rows = [(x[j], g[j], lower[j], upper[j], j) for j in (1, 2, 4, 5, 6)]
+    rows.append((x[2] + x[4], g[2] + g[4], lower[2] + lower[4], upper[2] + upper[4], 0))
+    for extra in (0.0, conditioned_tol(math.sin(q0[3]))):
+        a, b = d_lo, d_hi
+        for x0, gj, lo, hi, j in rows:
+            t = 0.5 * LIMIT_TOL + (extra if j in (2, 4) else 0.0)
+            if gj == 0.0:
+                if not lo - t <= x0 <= hi + t:
+                    a, b = 1.0, 0.0
+                continue
+            u, v = d0 + (lo - t - x0) / gj, d0 + (hi + t - x0) / gj
+            a, b = max(a, min(u, v)), min(b, max(u, v))
+        if a <= b:
+            return a, b
+    return None
 
 
 def stretch_tol(lengths) -> float:
@@ -654,7 +785,10 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
         margin[..., :2] = np.minimum(margin[..., :2], pair[..., None])
     with np.errstate(invalid="ignore"):
         fold = exists1 & ((ratio + _EPS >= 1.0) | (ratio - _EPS <= -1.0))
-    if np.any(fold):  # the branches meet (is_fold): the scalar fold_member there (few points)
+        # is_banded, generously (the scalar test decides in _fold_rows)
+        band = np.arccos(np.maximum(-1.0, ratio - _EPS)) - np.arccos(np.minimum(1.0, ratio + _EPS))
+        fold |= exists1 & (band * lu > 0.5 * BAND_SPAN * lf * s4)
+    if np.any(fold):  # the branches meet (is_fold) or banded: the scalar fold_member there (few points)
         _fold_rows(lengths, lower, upper, w, R, np.broadcast_to(th1, shape), fold, q, inlim, margin)
     if clip:
         _clip_arrays(q, lower, upper)
@@ -698,7 +832,7 @@ def _fold_rows(lengths, lower, upper, w, R, th1, fold, q, inlim, margin) -> None
     for idx in zip(*np.nonzero(fold), strict=True):
         wl, Rl, t = ws[idx].tolist(), Rs[idx].tolist(), float(th1[idx])
         elbow = _elbow(lengths, wl, t)
-        if elbow is None or not is_fold(elbow):
+        if elbow is None or not (is_fold(elbow) or is_banded(lengths, elbow)):
             continue
         for s in (0, 1):
             x = np.array(fold_member(lengths, lo_l, hi_l, wl, Rl, elbow, t, s)[0])
@@ -748,6 +882,7 @@ def _clip_arrays(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
     b = np.minimum(upper[2], total - lower[4])
     with np.errstate(invalid="ignore"):
         move = bent & ((q[..., 2] != raw3) | (q[..., 4] != raw5))
-        th3 = np.where(a <= b, np.minimum(np.maximum(raw3, a), b), q[..., 2])
+        side = np.where(total < lower[2] + lower[4], lower[2], upper[2])  # a > b: Σ outside its range
+        th3 = np.where(a <= b, np.minimum(np.maximum(raw3, a), b), side)
     q[..., 2] = np.where(move, th3, q[..., 2])
     q[..., 4] = np.where(move, np.clip(total - th3, lower[4], upper[4]), q[..., 4])

@@ -470,23 +470,29 @@ _PROBE_FIRST = 1e-13  # rad past an event: the first probe of _past_event, then 
 
 
 def _event_error(lengths, w, th: float) -> float:
-    """Return E [rad], the rounding bound of a θ2 or θ4 event's computed θ1 = ``th``; 0 at a double root.
+    """Return E [rad], the rounding bound of a θ2 or θ4 event's computed θ1 = ``th``.
 
     The event is θ1 = ψ ± acos c with c = N / (2 l_s ρ) a ratio of sums of squares:
     N = ρ² + l_s² + w_z² + l_u² − l_f² ± 2 l_u w_z for θ2 (ρ² + l_s² + w_z² − d²max for θ4).
     Each of its ~12 operations, and the wrist w = p − l_h n itself, is exact to an ulp of
     the largest term, so |δc| ≤ 64 ε (ρ² + l_s² + w_z² + l_u² + l_f² + 2 l_u |w_z|) / (2 l_s ρ)
-    (a generous γ_n bound), and θ1 moves by |δc| / |sin(θ1 − ψ)|. Within ``_DOUBLE_ROOT``
-    of c = ±1 (a double root, where the event's two θ1 meet at ψ, put on the grid) E is 0.
+    (a generous γ_n bound), and θ1 moves by |δc| / |sin(θ1 − ψ)|, and never by more than
+    √(2 |δc|) (|acos(c + δc) − acos c| ≤ √(2 |δc|) for every c). Within ``_DOUBLE_ROOT``
+    of c = ±1 (a double root, where the event's two θ1 meet at ψ, put on the grid) E is
+    that √(2 |δc|): the condition can hold on up to that much around ψ, not at ψ only.
     """
     ls, lu, lf = lengths
     wx, wy, wz = w
     rho = math.sqrt(wx * wx + wy * wy)
-    sin = abs(math.sin(th - math.atan2(wy, wx)))
-    if rho <= 1e-12 or sin * sin <= 2.0 * _DOUBLE_ROOT:
+    if rho <= 1e-12:
         return 0.0
+    sin = abs(math.sin(th - math.atan2(wy, wx)))
     terms = rho * rho + ls * ls + wz * wz + lu * lu + lf * lf + 2.0 * lu * abs(wz)
-    return _EVENT_ULPS * math.ulp(1.0) * terms / (2.0 * ls * rho) / sin
+    dc = _EVENT_ULPS * math.ulp(1.0) * terms / (2.0 * ls * rho)
+    root = math.sqrt(2.0 * dc)
+    if sin * sin <= 2.0 * _DOUBLE_ROOT:
+        return root
+    return min(dc / sin, root)
 
 
 def _past_event(past, a: float, b: float, E: float) -> float:

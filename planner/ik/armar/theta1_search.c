@@ -22,6 +22,8 @@
 #define ULP 2.220446049250313e-16
 #define SNAP_GAIN 4.0 /* closed_form.SNAP_GAIN */
 #define EPS 1e-14
+#define BAND_SPAN 1e-11 /* closed_form.BAND_SPAN: rad of θ3, θ5 across δ's band that make it searched */
+#define BAND_POSE 1e-10 /* closed_form.BAND_POSE: m, the pose error of the band searched */
 #define SECTIONS 33
 #define BRACKET_TOL 1e-13
 #define DOUBLE_ROOT 1e-9 /* intervals._DOUBLE_ROOT */
@@ -56,6 +58,7 @@ typedef struct {
     double cg, sg, cd, sd; /* cos and sin of γ and δ (θ2 = γ ± δ) */
     double dlo, dhi;       /* δ's band: |cos δ' − k/r| ≤ EPS (closed_form._elbow) */
     int fold;              /* the band reaches 0 or π: the branches meet (closed_form.is_fold) */
+    int banded;            /* the band moves θ3, θ5 by more than BAND_SPAN (closed_form.is_banded) */
 } Elbow;
 
 static int fold_pick(const Pose *P, const Elbow *e, double th1, int s, const double *qr, const double *wt, double *q);
@@ -135,6 +138,7 @@ static int elbow(const Pose *P, double th1, Elbow *e) {
     e->cg = a / rr;
     e->sg = b / rr;
     e->sd = sqrt(dmax(0.0, 1.0 - e->cd * e->cd));
+    e->banded = (e->dhi - e->dlo) * lu > BAND_SPAN * lf * e->s4;
     return 1;
 }
 
@@ -203,7 +207,7 @@ static int forearm_and_wrist(const Pose *P, const Elbow *e, int s, int check, do
 
 /* closed_form.clip_to_limits: q (7) clipped into the limits in place, θ3 + θ5 kept where
  * θ4 < 60° ((θ3, θ5) moved along θ3 − θ5 to the nearest point within both ranges, if any;
- * else θ3 clipped and θ5 = Σ − θ3 clipped) */
+ * else both on the limits Σ passes) */
 static void clip_q(const Pose *P, double *q) {
     double raw3 = q[2], raw5 = q[4];
     int bent = q[3] < PI / 3;
@@ -211,7 +215,8 @@ static void clip_q(const Pose *P, double *q) {
     if (!bent || (q[2] == raw3 && q[4] == raw5)) return;
     double total = raw3 + raw5;
     double a = dmax(P->lo[2], total - P->hi[4]), b = dmin(P->hi[2], total - P->lo[4]);
-    if (a <= b) q[2] = clamp(raw3, a, b);
+    /* a > b: Σ is outside [l3 + l5, u3 + u5], both go to the limits it passes */
+    q[2] = a <= b ? clamp(raw3, a, b) : (total < P->lo[2] + P->lo[4] ? P->lo[2] : P->hi[2]);
     q[4] = clamp(total - q[2], P->lo[4], P->hi[4]);
 }
 
@@ -224,7 +229,7 @@ static int solve_at(const Pose *P, double th1, double (*sols)[7], const double *
     if (!elbow(P, th1, &e) || e.th4 > P->hi[3] + LIMIT_TOL) return 0;
     int n = 0;
     for (int s = 0; s < 2; s++) {
-        if (e.fold) { /* the branches meet: the member of δ's band within the limits */
+        if (e.fold || e.banded) { /* the branches meet, or the band moves θ3, θ5: its member within the limits */
             if (fold_pick(P, &e, th1, s, qr, wt, sols[n])) clip_q(P, sols[n++]);
             continue;
         }
@@ -248,7 +253,7 @@ static int solve_at(const Pose *P, double th1, double (*sols)[7], const double *
 static int branch_near(const Pose *P, double th1, int s, const double *qr, const double *wt, double *q) {
     Elbow e;
     if (!elbow(P, th1, &e)) return 0;
-    if (e.fold) {
+    if (e.fold || e.banded) {
         fold_pick(P, &e, th1, s, qr, wt, q);
         return 1;
     }
@@ -321,30 +326,139 @@ static void fold_at(const Pose *P, const Elbow *e, double th1, int s, double d, 
     forearm_and_wrist(P, &f, s, 0, q);
 }
 
-/* closed_form.fold_member: branch s at a fold (e->fold), the member of δ's band within the
+/* closed_form._linear_range: the δ' within [dlo, dhi] where q0 + g (δ' − d0) is within the
+ * limits (half LIMIT_TOL; else θ3's and θ5's conditioned_tol too) into ab; 0 where none */
+static int linear_range(const Pose *P, const double *q0, const double *g, double d0, double dlo, double dhi,
+                        double *ab) {
+    static const int J[5] = {1, 2, 4, 5, 6};
+    double x[6], gg[6], lo[6], hi[6];
+    int jj[6];
+    for (int k = 0; k < 5; k++) {
+        int j = J[k];
+        double m = 0.5 * (P->lo[j] + P->hi[j]);
+        x[k] = m + (pymod(q0[j] - m + PI, TWO_PI) - PI);
+        gg[k] = g[j];
+        lo[k] = P->lo[j];
+        hi[k] = P->hi[j];
+        jj[k] = j;
+    }
+    x[5] = x[1] + x[2];
+    gg[5] = g[2] + g[4];
+    lo[5] = P->lo[2] + P->lo[4];
+    hi[5] = P->hi[2] + P->hi[4];
+    jj[5] = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        double extra = pass == 0 ? 0.0 : conditioned_tol(sin(q0[3])), a = dlo, b = dhi;
+        for (int k = 0; k < 6; k++) {
+            double t = 0.5 * LIMIT_TOL + ((jj[k] == 2 || jj[k] == 4) ? extra : 0.0);
+            if (gg[k] == 0.0) {
+                if (!(lo[k] - t <= x[k] && x[k] <= hi[k] + t)) {
+                    a = 1.0;
+                    b = 0.0;
+                }
+                continue;
+            }
+            double u = d0 + (lo[k] - t - x[k]) / gg[k], v = d0 + (hi[k] + t - x[k]) / gg[k];
+            a = dmax(a, dmin(u, v));
+            b = dmin(b, dmax(u, v));
+        }
+        if (a <= b) {
+            ab[0] = a;
+            ab[1] = b;
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* closed_form._band_candidates: members of δ's band from the linear model through q0 = the member
+ * at d0, appended to qs from index n; the new count (found: the model has a range within the
+ * limits; the last member appended is the one nearest d0, when there is one) */
+static int band_candidates(const Pose *P, const Elbow *e, double th1, int s, const double *q0, double d0,
+                           const double *qr, const double *wt, double (*qs)[7], int n, int *found) {
+    double h = (e->dhi - e->dlo) / 32.0, d1 = d0 + h <= e->dhi ? d0 + h : d0 - h, q1[7], g[7], ab[2];
+    for (int it = 0; it < 2; it++) {
+        fold_at(P, e, th1, s, d1, q1);
+        for (int j = 0; j < 7; j++) g[j] = (pymod(q1[j] - q0[j] + PI, TWO_PI) - PI) / (d1 - d0);
+        int span = linear_range(P, q0, g, d0, e->dlo, e->dhi, ab);
+        if (qr) {
+            double num = 0.0, den = 0.0;
+            for (int j = 0; j < 7; j++) den += wt[j] * g[j] * g[j];
+            if (den > 0.0) {
+                for (int j = 0; j < 7; j++) num += wt[j] * g[j] * (pymod(q0[j] - qr[j] + PI, TWO_PI) - PI);
+                double lo = span ? ab[0] : e->dlo, hi = span ? ab[1] : e->dhi;
+                fold_at(P, e, th1, s, clamp(d0 - num / den, lo, hi), qs[n++]);
+            }
+        }
+        *found = span;
+        if (!span) return n;
+        double d = clamp(d0, ab[0], ab[1]);
+        if (d == d0) return n;
+        fold_at(P, e, th1, s, d, qs[n]);
+        if (within(P, qs[n++], ALL, 7, sin(q0[3]))) return n;
+        d1 = d;
+    }
+    return n;
+}
+
+/* closed_form.fold_member: branch s at a fold or a banded elbow, the member of δ's band within the
  * limits (with qr, wt: the one of least D = Σ w (q − qr)²) into q; 1 when it is within */
-static int fold_pick(const Pose *P, const Elbow *e, double th1, int s, const double *qr, const double *wt, double *q) {
-    double sig = s == 0 ? 1.0 : -1.0, qs[6][7];
-    double ds[5] = {e->delta, 0.0, 0.0, e->dlo, e->dhi};
+static int fold_pick(const Pose *P, const Elbow *e0, double th1, int s, const double *qr, const double *wt, double *q) {
+    double sig = s == 0 ? 1.0 : -1.0, qs[10][7];
+    Elbow band = *e0, *e = &band;
+    { /* closed_form.pose_band */
+        double h = dmin(EPS, BAND_POSE * P->lf * e0->s4 / ((P->lu + P->lf) * (P->lu + P->lf)));
+        band.dlo = acos(dmin(1.0, e0->cd + h));
+        band.dhi = acos(dmax(-1.0, e0->cd - h));
+    }
+    /* the computed δ as on the regular path (its cos and sin from k/r, not from acos; snapped
+     * onto θ2's limit off a fold) */
+    Elbow f = *e;
+    if (!e->fold) snap_theta2(P, e, s, &f);
+    qs[0][0] = th1;
+    qs[0][1] = wrap(s == 0 ? f.gamma + f.delta : f.gamma - f.delta, P->lo[1]);
+    qs[0][3] = e->th4;
+    forearm_and_wrist(P, &f, s, 0, qs[0]);
+    double s4 = sin(qs[0][3]);
+    if (!qr && within(P, qs[0], ALL, 7, s4)) {
+        memcpy(q, qs[0], sizeof(qs[0]));
+        return 1;
+    }
+    int n = 1;
+    if (!e->fold && e->dhi > e->dlo) { /* off a fold the linear model first */
+        int found = 0;
+        n = band_candidates(P, e, th1, s, qs[0], f.delta, qr, wt, qs, n, &found);
+        if (!qr) {
+            if (n > 1 && within(P, qs[n - 1], ALL, 7, s4)) {
+                memcpy(q, qs[n - 1], sizeof(qs[0]));
+                return 1;
+            }
+            if (!found) {
+                memcpy(q, qs[0], sizeof(qs[0]));
+                return 0;
+            }
+        }
+    }
+    int e0i = n; /* the θ2-limit members, then the band's ends */
     for (int k = 0; k < 2; k++) {
         double lim = k == 0 ? P->lo[1] : P->hi[1];
-        ds[1 + k] = clamp(sig * (pymod(lim - e->gamma + PI, TWO_PI) - PI), e->dlo, e->dhi);
+        fold_at(P, e, th1, s, clamp(sig * (pymod(lim - e->gamma + PI, TWO_PI) - PI), e->dlo, e->dhi), qs[n++]);
     }
-    int n = 5;
-    for (int k = 0; k < 5; k++) fold_at(P, e, th1, s, ds[k], qs[k]);
-    /* the computed δ as on the regular path (its cos and sin from k/r, not from acos) */
-    qs[0][0] = th1;
-    qs[0][1] = wrap(s == 0 ? e->gamma + e->delta : e->gamma - e->delta, P->lo[1]);
-    qs[0][3] = e->th4;
-    forearm_and_wrist(P, e, s, 0, qs[0]);
+    fold_at(P, e, th1, s, e->dlo, qs[n++]);
+    fold_at(P, e, th1, s, e->dhi, qs[n++]);
     if (qr && e->dhi > e->dlo) {
         double num = 0.0, den = 0.0, h = e->dhi - e->dlo;
+        const double *a = qs[e0i + 2], *b = qs[e0i + 3];
         for (int j = 0; j < 7; j++) {
-            double g = (pymod(qs[4][j] - qs[3][j] + PI, TWO_PI) - PI) / h;
+            double g = (pymod(b[j] - a[j] + PI, TWO_PI) - PI) / h;
             den += wt[j] * g * g;
-            num += wt[j] * g * (qs[3][j] - qr[j]);
+            num += wt[j] * g * (pymod(a[j] - qr[j] + PI, TWO_PI) - PI);
         }
         if (den > 0.0) fold_at(P, e, th1, s, clamp(e->dlo - num / den, e->dlo, e->dhi), qs[n++]);
+    }
+    if (e->fold && e->dhi > e->dlo) {
+        int found = 0;
+        n = band_candidates(P, e, th1, s, qs[0], e->delta, qr, wt, qs, n, &found);
     }
     int best = -1, best_in = 0;
     double best_d = INFINITY;
@@ -373,7 +487,7 @@ typedef struct {
 
 static void evaluate_branch(const Pose *P, const Elbow *e, double th1, int s, Point *pt) {
     double *q = pt->q;
-    if (e->fold) { /* the branches meet: the member of δ's band within the limits */
+    if (e->fold || e->banded) { /* the branches meet, or the band moves θ3, θ5: its member within the limits */
         pt->exists = 1;
         pt->ok = fold_pick(P, e, th1, s, NULL, NULL, q);
         pt->base = within(P, q, CLOSED, 3, e->s4);
@@ -767,13 +881,17 @@ static int past(const Pose *P, double th, int s, double *f) {
     return m >= END_SLACK;
 }
 
-/* intervals._event_error: the rounding bound of a θ2 / θ4 event's θ1; 0 at a double root */
+/* intervals._event_error: the rounding bound of a θ2 / θ4 event's θ1, at most √(2 |δc|) (that
+ * at a double root) */
 static double event_error(const Pose *P, double th) {
     double wx = P->w[0], wy = P->w[1], wz = P->w[2];
-    double rho = sqrt(wx * wx + wy * wy), sn = fabs(sin(th - atan2(wy, wx)));
-    if (rho <= 1e-12 || sn * sn <= 2.0 * DOUBLE_ROOT) return 0.0;
+    double rho = sqrt(wx * wx + wy * wy);
+    if (rho <= 1e-12) return 0.0;
+    double sn = fabs(sin(th - atan2(wy, wx)));
     double terms = rho * rho + P->ls * P->ls + wz * wz + P->lu * P->lu + P->lf * P->lf + 2.0 * P->lu * fabs(wz);
-    return EVENT_ULPS * ULP * terms / (2.0 * P->ls * rho) / sn;
+    double dc = EVENT_ULPS * ULP * terms / (2.0 * P->ls * rho), root = sqrt(2.0 * dc);
+    if (sn * sn <= 2.0 * DOUBLE_ROOT) return root;
+    return dmin(dc / sn, root);
 }
 
 /* intervals._past_event */
