@@ -208,10 +208,6 @@ def test_armar_shoulder_vertical_near_stretched(arm, ik, case):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: a steep θ5-limit end 2.8e-12 from q's θ1 (test_own_branch_holds_q)",
-)
 @SLOW
 @given(case=shoulder_vertical())
 def test_armar_shoulder_vertical_near_stretched_many(arm, ik, case):

@@ -209,10 +209,6 @@ def test_armar_nearest_is_global(arm, ik, case):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: θ2 inside its range next to the fold (test_ik_armar_stretched_pins)",
-)
 @SLOW
 @given(case=near_limit_cases())
 def test_armar_nearest_is_global_many(arm, ik, case):

@@ -98,6 +98,9 @@ BAND_SPAN = 1e-11  # rad
 # the band searched is narrowed to the pose error BAND_POSE next to the stretched elbow (see
 # :func:`pose_band`): a tenth of the answers' check (1e-9 m)
 BAND_POSE = 1e-10  # m
+# a computed member outside its limits by more than REACH_GAIN times the band's reach (the θ3
+# turn across it, (δ_max − δ_min) l_u / (l_f sin θ4); measured ≤ 2×) has no member within them
+REACH_GAIN = 8.0
 
 
 def conditioned_tol(s4: float) -> float:
@@ -377,8 +380,9 @@ def fold_member(lengths, lower, upper, w, R, elbow, th1: float, s: int, *, q_ref
     computed δ (:func:`snapped_delta`'s off a fold, as the regular path), the δ' that put θ2
     on either limit, the band's ends, with ``q_ref`` the minimizer of D = Σ_j w_j (q_j −
     q_ref,j)² (q is linear in δ' across the band; q − q_ref taken within a half-turn), each
-    clamped into the band, and :func:`_band_candidates`' (off a fold first: where their
-    linear model has no δ' within the limits, no member is). The band is narrowed to
+    clamped into the band, and :func:`_band_candidates`' (off a fold first, unless the computed
+    δ's member is inside by a margin ≥ 0 (:func:`scanned_margin`): where their linear model
+    has no δ' within the limits, no member is). The band is narrowed to
     :func:`pose_band` next to the stretched elbow. Returns
     (q (7 floats), within): the first candidate within the limits (with ``q_ref``, the one of
     least D), else the computed δ's.
@@ -395,9 +399,14 @@ def fold_member(lengths, lower, upper, w, R, elbow, th1: float, s: int, *, q_ref
     d_lo, d_hi = pose_band(lengths, elbow)
     wts = [1.0] * 7 if weights is None else weights
     qs = [member(d0)]  # the computed δ (its cos and sin from k/r, unless snapped)
-    if q_ref is None and within_limits(qs[0], lower, upper):
+    in0 = within_limits(qs[0], lower, upper)
+    if q_ref is None and in0 and (fold or scanned_margin(qs[0], lower, upper) >= 0.0):
         return qs[0], True
     band: list = []
+    width = d_hi - d_lo
+    off = q_ref is None and not fold and width > 0.0
+    if off and _beyond_reach(lengths, elbow, qs[0], width, lower, upper):
+        return qs[0], in0
     if not fold and d_hi > d_lo:  # off a fold the linear model first: no range, no member within
         start = elbow[8] if d0 is None else d0
         band, found = _band_candidates(
@@ -406,8 +415,8 @@ def fold_member(lengths, lower, upper, w, R, elbow, th1: float, s: int, *, q_ref
         qs += band
         if q_ref is None and band and within_limits(band[-1], lower, upper):
             return band[-1], True
-        if q_ref is None and not found:
-            return qs[0], False
+        if q_ref is None and (in0 or not found):
+            return qs[0], in0
     ds = [min(max(sig * _turn(lim - gamma), d_lo), d_hi) for lim in (lower[1], upper[1])]
     ends = [member(d) for d in ds + [d_lo, d_hi]]
     qs += ends
@@ -428,12 +437,28 @@ def fold_member(lengths, lower, upper, w, R, elbow, th1: float, s: int, *, q_ref
     return qs[i], inside[i]
 
 
+def _beyond_reach(lengths, elbow, q0, width: float, lower, upper) -> bool:
+    """Say whether q0 is outside its limits by more than REACH_GAIN (δ_max − δ_min) l_u / (l_f sin θ4) [rad].
+
+    The margin is the least of :func:`scanned_margin`'s and θ2's (``width`` = δ_max − δ_min): no
+    member of the band is then within the limits.
+    """
+    _, lu, lf = lengths
+    s4 = elbow[5]
+    if s4 == 0.0:
+        return False
+    reach = width * lu / (lf * s4)
+    x = lower[1] + (q0[1] - lower[1]) % _TWO_PI
+    m2 = min(x - lower[1], upper[1] - x) if x <= upper[1] else -min(x - upper[1], lower[1] + _TWO_PI - x)
+    return min(scanned_margin(q0, lower, upper), m2) < -REACH_GAIN * reach
+
+
 def _band_candidates(member, q0, d0: float, d_lo: float, d_hi: float, lower, upper, *, q_ref, weights):
     """Members of δ's band [δ_min, δ_max] found on the local linear model q(δ') ≈ q0 + g (δ' − δ0).
 
     g [rad/rad] is the secant slope over h = (δ_max − δ_min)/32 from δ0 (q0 = member(δ0)). Every
-    joint's limits, and θ3 + θ5's, are linear in δ' on that model: their common range, within
-    half LIMIT_TOL (else θ3's and θ5's :func:`conditioned_tol` too), gives the member nearest
+    joint's limits, and θ3 + θ5's, are linear in δ' on that model: their common range (see
+    :func:`_linear_range`) gives the member nearest
     δ0 within the limits, re-linearized once through it when its own evaluation is outside;
     with ``q_ref`` also the model's minimizer of D = Σ_j w_j (q_j − q_ref,j)² clamped into
     that range (into the band where it is empty). Returns (the members (lists of 7 angles),
@@ -474,9 +499,11 @@ def _turn(x: float) -> float:
 def _linear_range(q0, g, d0: float, d_lo: float, d_hi: float, lower, upper) -> tuple[float, float] | None:
     """Return the δ' ⊂ [δ_min, δ_max] where q0 + g (δ' − δ0) is within the limits, or None.
 
-    θ2, θ3, θ5, θ6, θ7 within half LIMIT_TOL and θ3 + θ5 within half LIMIT_TOL of
-    [l3 + l5, u3 + u5] (each angle taken within a half-turn of its range's middle); where that
-    range is empty, θ3's and θ5's tolerance widened by :func:`conditioned_tol` at θ4 = q0[3].
+    θ2, θ3, θ5, θ6, θ7 within LIMIT_TOL / 4 and θ3 + θ5 within LIMIT_TOL / 4 of
+    [l3 + l5, u3 + u5] (each angle taken within a half-turn of its range's middle; a quarter,
+    so that a member on the range's edge keeps a margin above the interval scan's
+    −LIMIT_TOL / 2); where that range is empty, θ3's and θ5's tolerance widened by
+    :func:`conditioned_tol` at θ4 = q0[3].
     """
     x = list(q0)
     for j in (1, 2, 4, 5, 6):
@@ -486,7 +513,7 @@ def _linear_range(q0, g, d0: float, d_lo: float, d_hi: float, lower, upper) -> t
     for extra in (0.0, conditioned_tol(math.sin(q0[3]))):
         a, b = d_lo, d_hi
         for x0, gj, lo, hi, j in rows:
-            t = 0.5 * LIMIT_TOL + (extra if j in (2, 4) else 0.0)
+            t = 0.25 * LIMIT_TOL + (extra if j in (2, 4) else 0.0)
             if gj == 0.0:
                 if not lo - t <= x0 <= hi + t:
                     a, b = 1.0, 0.0
@@ -785,9 +812,22 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
         margin[..., :2] = np.minimum(margin[..., :2], pair[..., None])
     with np.errstate(invalid="ignore"):
         fold = exists1 & ((ratio + _EPS >= 1.0) | (ratio - _EPS <= -1.0))
-        # is_banded, generously (the scalar test decides in _fold_rows)
+        # is_banded, generously (the scalar test decides in _fold_rows), where a branch is not
+        # clearly inside (inside it is the computed δ's member, this row)
         band = np.arccos(np.maximum(-1.0, ratio - _EPS)) - np.arccos(np.minimum(1.0, ratio + _EPS))
-        fold |= exists1 & (band * lu > 0.5 * BAND_SPAN * lf * s4)
+        banded = exists1 & (band * lu > 0.5 * BAND_SPAN * lf * s4)
+    if np.any(banded):  # and a branch neither clearly inside nor surely beyond the band's reach
+        m = _circular_margin(q[..., _SCANNED], lower[_SCANNED], upper[_SCANNED])
+        m[..., :2] = np.minimum(m[..., :2] + extra[..., None, None], pair[..., None])
+        m = m.min(axis=-1)
+        clear = inlim.all(axis=-1) & (m >= _CLEAR)
+        h = np.minimum(_EPS, BAND_POSE * lf * s4 / ((lu + lf) * (lu + lf)))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            width = np.arccos(np.maximum(-1.0, ratio - h)) - np.arccos(np.minimum(1.0, ratio + h))
+            reach = np.where(s4 > 0.0, width * lu / (lf * np.maximum(s4, 1e-300)), np.inf)
+        m2 = _circular_margin(q[..., 1], lower[1], upper[1])
+        far = np.minimum(m, m2) < -2.0 * REACH_GAIN * ex(reach)
+        fold |= banded & ~(clear | far).all(axis=-1)
     if np.any(fold):  # the branches meet (is_fold) or banded: the scalar fold_member there (few points)
         _fold_rows(lengths, lower, upper, w, R, np.broadcast_to(th1, shape), fold, q, inlim, margin)
     if clip:
@@ -799,6 +839,7 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
 
 
 _SCANNED = [2, 4, 5, 6]  # θ3, θ5, θ6, θ7: the limits without a closed form in θ1
+_CLEAR = 1e-12  # rad: a banded branch this far inside (its margins) keeps the vectorized row
 
 
 def _snap_arrays(gamma, delta, s_d, c_g, s_g, sig, th2, c2, s2, lower, upper):

@@ -84,6 +84,7 @@ _CLOSED = [0, 1, 3]  # θ1, θ2, θ4: the limits with closed-form events
 # the upper arm vertical and the wrist in the plane of θ1), which c = 1 + ε in floating point
 # would otherwise drop, and with it every point of the piece around it
 _DOUBLE_ROOT = 1e-9
+_DOUBLE_PROBES = 6  # θ1 = ψ ± E / 8^k, k < 6, join the breakpoints at a double root (E: _event_error)
 _BRACKET_TOL = 1e-13
 # rad a refined interval end may lie outside the θ3, θ5, θ6, θ7 limits: half LIMIT_TOL, so
 # the ends agree with the grid's feasibility (within LIMIT_TOL) and their solution is clipped
@@ -122,7 +123,8 @@ def closed_form_breakpoints(lengths, lower, upper, w) -> np.ndarray:
     """Return the θ1 values of the reach, θ4 and θ2 events.
 
     θ1 values (sorted, within θ1's limits, the limits included) of the reach, θ4 and θ2 events
-    (ψ ± acos c for every root c ∈ [−1, 1], and ψ or ψ + π for a root within 1e-9 of ±1).
+    (ψ ± acos c for every root c ∈ [−1, 1], and ψ or ψ + π for a root within 1e-9 of ±1,
+    with the θ1 at E / 8^k on either side, E its rounding bound (:func:`_event_error`), k < 6).
     """
     ls, lu, lf = lengths
     wx, wy, wz = (float(v) for v in w)
@@ -146,6 +148,13 @@ def closed_form_breakpoints(lengths, lower, upper, w) -> np.ndarray:
             th = ((psi if c > 0 else psi + math.pi) + math.pi) % (2.0 * math.pi) - math.pi
             if lo1 < th < hi1:
                 pts.append(th)
+                # and θ1 within its rounding E of it, at E / 8^k: the condition may hold on a
+                # window of up to E there, where a steep θ3 or θ5 limit can cut ψ itself off
+                e = _event_error(lengths, (wx, wy, wz), th)
+                for k in range(_DOUBLE_PROBES):
+                    for x in (th - e / 8.0**k, th + e / 8.0**k):
+                        if lo1 < x < hi1:
+                            pts.append(x)
         if -1.0 <= c <= 1.0:
             a = math.acos(c)
             for th in (psi + a, psi - a):

@@ -24,9 +24,11 @@
 #define EPS 1e-14
 #define BAND_SPAN 1e-11 /* closed_form.BAND_SPAN: rad of θ3, θ5 across δ's band that make it searched */
 #define BAND_POSE 1e-10 /* closed_form.BAND_POSE: m, the pose error of the band searched */
+#define REACH_GAIN 8.0  /* closed_form.REACH_GAIN: no member within the limits beyond this × the band's reach */
 #define SECTIONS 33
 #define BRACKET_TOL 1e-13
 #define DOUBLE_ROOT 1e-9 /* intervals._DOUBLE_ROOT */
+#define DOUBLE_PROBES 6 /* intervals._DOUBLE_PROBES */
 #define END_SLACK (-0.5 * LIMIT_TOL) /* intervals._END_SLACK */
 #define MAX_ITER 200
 #define PROBE_FIRST 1e-13 /* intervals._PROBE_FIRST: the first probe past an event, then ×8 */
@@ -350,7 +352,7 @@ static int linear_range(const Pose *P, const double *q0, const double *g, double
     for (int pass = 0; pass < 2; pass++) {
         double extra = pass == 0 ? 0.0 : conditioned_tol(sin(q0[3])), a = dlo, b = dhi;
         for (int k = 0; k < 6; k++) {
-            double t = 0.5 * LIMIT_TOL + ((jj[k] == 2 || jj[k] == 4) ? extra : 0.0);
+            double t = 0.25 * LIMIT_TOL + ((jj[k] == 2 || jj[k] == 4) ? extra : 0.0);
             if (gg[k] == 0.0) {
                 if (!(lo[k] - t <= x[k] && x[k] <= hi[k] + t)) {
                     a = 1.0;
@@ -420,11 +422,19 @@ static int fold_pick(const Pose *P, const Elbow *e0, double th1, int s, const do
     qs[0][3] = e->th4;
     forearm_and_wrist(P, &f, s, 0, qs[0]);
     double s4 = sin(qs[0][3]);
-    if (!qr && within(P, qs[0], ALL, 7, s4)) {
+    int in0 = within(P, qs[0], ALL, 7, s4);
+    if (!qr && in0 && (e->fold || margin_of(P, qs[0]) >= 0.0)) {
         memcpy(q, qs[0], sizeof(qs[0]));
         return 1;
     }
     int n = 1;
+    if (!e->fold && e->dhi > e->dlo && !qr && e->s4 != 0.0) { /* closed_form._beyond_reach */
+        double reach = (e->dhi - e->dlo) * P->lu / (P->lf * e->s4);
+        if (dmin(margin_of(P, qs[0]), joint_margin(P, 1, qs[0][1])) < -REACH_GAIN * reach) {
+            memcpy(q, qs[0], sizeof(qs[0]));
+            return in0;
+        }
+    }
     if (!e->fold && e->dhi > e->dlo) { /* off a fold the linear model first */
         int found = 0;
         n = band_candidates(P, e, th1, s, qs[0], f.delta, qr, wt, qs, n, &found);
@@ -433,9 +443,9 @@ static int fold_pick(const Pose *P, const Elbow *e0, double th1, int s, const do
                 memcpy(q, qs[n - 1], sizeof(qs[0]));
                 return 1;
             }
-            if (!found) {
+            if (in0 || !found) {
                 memcpy(q, qs[0], sizeof(qs[0]));
-                return 0;
+                return in0;
             }
         }
     }
@@ -551,6 +561,9 @@ static int cmp_double(const void *a, const void *b) {
 
 /* intervals.closed_form_breakpoints: sorted unique θ1 of the reach, θ4 and θ2 events and
  * θ1's limits (at most 2 + 3·5 values) */
+static double event_error(const Pose *P, double th);
+
+/* intervals.closed_form_breakpoints into pts (room for 2 + 5 (3 + 2 DOUBLE_PROBES)); count */
 static int breakpoints(const Pose *P, double *pts) {
     double ls = P->ls, lu = P->lu, lf = P->lf;
     double wx = P->w[0], wy = P->w[1], wz = P->w[2];
@@ -578,7 +591,15 @@ static int breakpoints(const Pose *P, double *pts) {
          * condition can hold at that one point only (intervals.closed_form_breakpoints) */
         if (fabs(fabs(cs[i]) - 1.0) <= DOUBLE_ROOT) {
             double th = pymod((cs[i] > 0.0 ? psi : psi + PI) + PI, TWO_PI) - PI;
-            if (lo1 < th && th < hi1) pts[n++] = th;
+            if (lo1 < th && th < hi1) {
+                pts[n++] = th;
+                double e = event_error(P, th); /* and θ1 at its rounding E / 8^k on either side */
+                for (int k = 0; k < DOUBLE_PROBES; k++) {
+                    double x[2] = {th - e / pow(8.0, k), th + e / pow(8.0, k)};
+                    for (int j = 0; j < 2; j++)
+                        if (lo1 < x[j] && x[j] < hi1) pts[n++] = x[j];
+                }
+            }
         }
         if (!(cs[i] >= -1.0 && cs[i] <= 1.0)) continue;
         double a = acos(cs[i]);
@@ -661,10 +682,10 @@ static int vec_push(Vec *v, double x) {
  * (step ≤ (θ1max − θ1min)/n_scan) where the closed-form conditions hold at their middle;
  * a window keeps the points of that same grid inside it, and its two ends */
 static int build_grid(const Pose *P, const double *window, int n_scan, const double *known, Grid *g) {
-    double bps[32];
+    double bps[96];
     int nb = breakpoints(P, bps);
     double step = (P->hi[0] - P->lo[0]) / n_scan;
-    int ms[32];
+    int ms[96];
     int total = 1;
     for (int i = 0; i + 1 < nb; i++) {
         double a = bps[i], b = bps[i + 1];
