@@ -10,8 +10,12 @@ compiled and the NumPy path are checked.
 sin θ4) divide that error by sin θ4: where δ is small but not at the fold they came out past
 their widened tolerance (``Unreachable``) or farther from q than its accuracy. With θ2 on a
 limit (``NEAREST``, failing on main) θ2 is now taken on it (``snapped_delta``) and θ3, θ5 are
-exact; with θ2 inside its range (``OPEN``) and for the one-point interval (``OWN_BRANCH``) the
-failures remain, strict xfails.
+exact. With θ2 inside its range (``OPEN``) every δ' of a band around the computed δ closes
+the chain to rounding while θ3, θ5 turn across it: the band is searched for the member within
+the limits nearest q (:func:`~planner.ik.armar.closed_form.fold_member`). For ``OWN_BRANCH`` a
+steep θ5-limit end lay ~3e-12 past q's θ1 (a one-point interval next to the θ2 event's double
+root, whose rounding bound was taken as 0): it is now √(2 |δc|), and the θ1 within it join the
+breakpoints, so the interval reaches q's side.
 """
 
 import math
@@ -34,14 +38,12 @@ NEAREST = {
     "far": [-H, -H, LO[2] + 0.734375 * (HI[2] - LO[2]), 1e-3, 0.0, -Q4, -Q4],
     "arm6": [H, -H, 0.0218166, 1e-3, 0.0, -Q4, -Q4],
 }
-# still open (θ2 inside its range, so not taken on a limit): θ3, θ5 ε / (sin δ sin θ4) off
+# θ2 inside its range (so not taken on a limit): θ3, θ5 ε / (sin δ sin θ4) off at the computed δ
 OPEN = {
     "solver_error": [-H, 0.0, LO[2], 5e-4, 0.0, -Q4, -Q4],
     "unreachable_theta2_inside": [H, 0.0, LO[2] + 0.71993885 * (HI[2] - LO[2]), 5e-4, 0.0, -Q4, -Q4],
     "far_theta2_inside": [-H, 0.0, LO[2] + 0.734375 * (HI[2] - LO[2]), 1e-3, 0.0, -Q4, -Q4],
 }
-LOSS = "θ2 inside its range: θ3, θ5 still lose ε / (sin δ sin θ4) (issue 18)"
-END = "the θ5-limit end lies θ5's error / |dθ5/dθ1| ≈ 3e-12 past q's θ1: the interval is one point"
 
 
 @pytest.fixture(scope="module", params=[True, False], ids=["compiled", "numpy"])
