@@ -11,14 +11,21 @@ q is within the limits and T = fk(q), so q is a solution of T:
 - ``nearest(T, q)`` is q to 1e-9 + 2e-15 / sin²θ4, on the compiled and the NumPy path;
 - the compiled and the NumPy intervals agree (the two perform the same operations);
 - :func:`~planner.ik.armar.closed_form.clip_to_limits` keeps the pose when θ3 + θ5 is just
-  outside its range (the clip used to move θ5 alone by θ3's error: a 3e-10 m miss).
+  outside its range (the clip used to move θ5 alone by θ3's error: a 3e-10 m miss);
+- ``nearest(T, q_ref)`` next to a reach end where the branches meet is no farther from q_ref
+  than q and than a dense scan of θ1 (the 1-D search returned the end, where the distance is
+  flat to rounding, for the interior minimum 1.4e-3 rad nearer).
+
+Still open below θ4 = 1e-4 (strict xfails, ``BELOW``): q's θ1 outside the intervals by 6e-12 …
+5e-10, or no solution at it, where the band's member and its margin at the limits move by
+~1e-10 from one θ1 to the next.
 """
 
 import math
 
 import numpy as np
 import pytest
-from conftest import derandomized
+from conftest import dense_min, derandomized
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -127,3 +134,44 @@ def test_clip_keeps_the_pose_when_the_sum_is_outside(side):
     y = q[None, None].copy()
     cf._clip_arrays(y, LO, HI)
     assert y[0, 0].tolist() == x
+
+
+# q next to a reach end of branch σ = −1 (θ3 0.013 from −π, θ4 = 1e-3, θ7 1e-4 inside its upper
+# limit) and q_ref = q + noise (clipped): the minimum of the distance lies 5e-8 rad inside the end
+END_Q = [0.38428530528178784, -1.2617484219593738, -3.128592236515356, 0.001, 3.311494668918678,
+         0.34241545129410333, 0.7852981633974483]  # fmt: skip
+END_REF = [0.4317371208031645, -1.2502009486635948, -3.163526035559543, 0.0, 3.2803005791717634,
+           0.37506805553980377, 0.750697596583475]  # fmt: skip
+
+
+def test_nearest_next_to_a_reach_end(solver):
+    q, q_ref = np.array(END_Q), np.array(END_REF)
+    T = ARM.fk(q)
+    s = solver.nearest(T, q_ref)
+    assert pose_error(s, T) < 1e-9 and np.all(s >= LO) and np.all(s <= HI)
+    d = float(np.linalg.norm(s - q_ref))
+    assert d <= float(np.linalg.norm(q - q_ref)) + accuracy(q)
+    assert d <= dense_min(solver, T, q_ref, LO[0], HI[0], 4001) + accuracy(q)
+
+
+# held-out draws of next_to_fold with θ4 < 1e-4 where q's θ1 is not found feasible
+BELOW = {
+    # 4.7e-10 past the interval's end: θ6 on its limit moves by ±1e-10 with the member chosen
+    "past_end": [1.2023336046853732, 1.1900968043605777, -3.145860581028755, 2.7996966354389136e-05,
+                 8.763679151008508e-07, 0.7853981633974483, 0.3797850266876288],
+    # no member within the limits found at q's θ1 (the linear model's θ5 and θ6 ranges miss by 9e-11)
+    "no_member": [1.2181187289683053, -0.8152316371044991, -0.03329414879120051, 1.2245331365080952e-05,
+                  6.1086523582902545, 0.7853981633974483, 0.04462032673497329],
+    # 6e-12 past the interval's end
+    "end_6e-12": [-1.1790059131430295, -0.2546854887659422, -3.22568158333721, 4.367105659745007e-05,
+                  6.108652381978696, 0.7853981633974483, 0.7853981633974483],
+}  # fmt: skip
+NOISY = "θ4 < 1e-4: the band's member at the limits and its margin move by ~1e-10 rad from one θ1 to the next"
+
+
+@pytest.mark.xfail(strict=True, reason=NOISY)
+@pytest.mark.parametrize("name", sorted(BELOW))
+def test_theta1_in_intervals_below_1e_4(solver, name):
+    q = np.array(BELOW[name])
+    T = ARM.fk(q)
+    assert any(lo - 1e-12 <= q[0] <= hi + 1e-12 for lo, hi in solver.intervals(T)), solver.intervals(T)

@@ -899,9 +899,11 @@ def _newton_min(D, t: float, a: float, b: float, lo: float, hi: float) -> float:
     a Newton step leaving it, or a non-convex D, is replaced by bisection. Stops when
     the step is below 1e-12 rad. When a step is rejected, or from the third iteration on,
     and D' < 0 (> 0) at θ while the far bracket end is still the original one, D falling
-    into that end (D(end) < D(end ∓ h)) returns the end at once: on the single-minimum
-    bracket the shrinking already assumes, the minimum is there, and bisection (or Newton
-    next to a √-singular end) would only creep to it in ~30 steps.
+    into that end (D(end) < D(end ∓ h), and D(end) ≤ D(θ)) returns the end at once: on the
+    single-minimum bracket the shrinking already assumes, the minimum is there, and bisection
+    (or Newton next to a √-singular end) would only creep to it in ~30 steps. (D(end) ≤ D(θ)
+    matters at a fold of the branches, where D is flat to rounding within ~1e-12 rad of the end
+    and the first comparison alone is a coin toss.)
     """
     a0, b0 = a, b
     checked = set()
@@ -924,7 +926,8 @@ def _newton_min(D, t: float, a: float, b: float, lo: float, hi: float) -> float:
                 checked.add(end)
                 e = max(min(_FD_STEP, 0.1 * (b - a)), 1e-12)
                 inner = end - e if end == b0 else end + e
-                if D(end) < D(inner):
+                d_end = D(end)
+                if d_end < D(inner) and d_end <= d0:
                     return end
         if not a < new < b:
             new = 0.5 * (a + b)

@@ -1120,7 +1120,8 @@ static double newton_min(const Dist *D, double t, double a, double b, double lo,
                 else checked_a = 1;
                 double e = fmax(fmin(FD_STEP, 0.1 * (b - a)), 1e-12);
                 double inner = use_b ? end - e : end + e;
-                if (dist(D, end, NULL) < dist(D, inner, NULL)) return end;
+                double d_end = dist(D, end, NULL);
+                if (d_end < dist(D, inner, NULL) && d_end <= d0) return end;
             }
         }
         if (!(a < nw && nw < b)) nw = 0.5 * (a + b);
