@@ -9,6 +9,9 @@ q is within the limits and T = fk(q), so q is a solution of T:
 - the members of that band (:func:`planner.ik.armar.closed_form.pose_band`) reproduce T by
   forward kinematics to its bound BAND_POSE (plus the closed form's own error);
 - ``nearest(T, q)`` is q to 1e-9 + 2e-15 / sin²θ4, on the compiled and the NumPy path;
+- q's θ1 is in ``intervals(T)``, to 1e-12 rad where sin θ4 ≥ 1.2e-4 (below, θ3's and θ5's
+  tolerance is capped at COND_CAP while their error grows as ε / sin²θ4, and an end next to
+  their limit moves with it: to the accuracy below);
 - the compiled and the NumPy intervals agree (the two perform the same operations);
 - :func:`~planner.ik.armar.closed_form.clip_to_limits` keeps the pose when θ3 + θ5 is just
   outside its range (the clip used to move θ5 alone by θ3's error: a 3e-10 m miss);
@@ -16,9 +19,11 @@ q is within the limits and T = fk(q), so q is a solution of T:
   than q and than a dense scan of θ1 (the 1-D search returned the end, where the distance is
   flat to rounding, for the interior minimum 1.4e-3 rad nearer).
 
-Still open below θ4 = 1e-4 (strict xfails, ``BELOW``): q's θ1 outside the intervals by 6e-12 …
-5e-10, or no solution at it, where the band's member and its margin at the limits move by
-~1e-10 from one θ1 to the next.
+Below θ4 = 1e-4 (``BELOW``, held-out draws) q's θ1 was outside the intervals by 6e-12 … 5e-10,
+or had no solution: the band's member and its margin at the limits scatter by ~1e-10 from one
+θ1 to the next, and the solve took a member merely within LIMIT_TOL where the scan asks
+−LIMIT_TOL / 2 (members within −LIMIT_TOL / 4 now come first), or the linear model's θ5 and θ6
+ranges missed each other by its own error (its last pass takes the middle at LIMIT_TOL / 2).
 """
 
 import math
@@ -154,7 +159,7 @@ def test_nearest_next_to_a_reach_end(solver):
     assert d <= dense_min(solver, T, q_ref, LO[0], HI[0], 4001) + accuracy(q)
 
 
-# held-out draws of next_to_fold with θ4 < 1e-4 where q's θ1 is not found feasible
+# held-out draws of next_to_fold with θ4 < 1e-4 where q's θ1 was not found feasible
 BELOW = {
     # 4.7e-10 past the interval's end: θ6 on its limit moves by ±1e-10 with the member chosen
     "past_end": [1.2023336046853732, 1.1900968043605777, -3.145860581028755, 2.7996966354389136e-05,
@@ -166,12 +171,31 @@ BELOW = {
     "end_6e-12": [-1.1790059131430295, -0.2546854887659422, -3.22568158333721, 4.367105659745007e-05,
                   6.108652381978696, 0.7853981633974483, 0.7853981633974483],
 }  # fmt: skip
-NOISY = "θ4 < 1e-4: the band's member at the limits and its margin move by ~1e-10 rad from one θ1 to the next"
 
 
-@pytest.mark.xfail(strict=True, reason=NOISY)
+def theta1_in_intervals(solver, q, slack: float) -> None:
+    ivs = solver.intervals(ARM.fk(q))
+    assert any(lo - slack <= q[0] <= hi + slack for lo, hi in ivs), (q.tolist(), ivs)
+
+
+def end_slack(q) -> float:
+    """Return the intervals' accuracy at q [rad]: 1e-12, or :func:`accuracy` where sin θ4 < 1.2e-4."""
+    return 1e-12 if math.sin(q[3]) >= 1.2e-4 else accuracy(q)
+
+
 @pytest.mark.parametrize("name", sorted(BELOW))
 def test_theta1_in_intervals_below_1e_4(solver, name):
-    q = np.array(BELOW[name])
-    T = ARM.fk(q)
-    assert any(lo - 1e-12 <= q[0] <= hi + 1e-12 for lo, hi in solver.intervals(T)), solver.intervals(T)
+    theta1_in_intervals(solver, np.array(BELOW[name]), 1e-12)
+
+
+@derandomized(12)
+@given(q=next_to_fold())
+def test_theta1_in_intervals_next_to_the_fold(solver, q):
+    theta1_in_intervals(solver, q, end_slack(q))
+
+
+@pytest.mark.slow
+@derandomized(300)
+@given(q=next_to_fold())
+def test_theta1_in_intervals_next_to_the_fold_many(solver, q):
+    theta1_in_intervals(solver, q, end_slack(q))

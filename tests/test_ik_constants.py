@@ -40,6 +40,7 @@ PAIRS = [
     ("BAND_SPAN", closed_form.BAND_SPAN),
     ("BAND_POSE", closed_form.BAND_POSE),
     ("REACH_GAIN", closed_form.REACH_GAIN),
+    ("KEEP", closed_form._KEEP),
     ("WRAP_SLACK", closed_form._WRAP_SLACK),
     ("ULP", closed_form._ULP),
     ("EPS", closed_form._EPS),

@@ -101,6 +101,9 @@ BAND_POSE = 1e-10  # m
 # a computed member outside its limits by more than REACH_GAIN times the band's reach (the θ3
 # turn across it, (δ_max − δ_min) l_u / (l_f sin θ4); measured ≤ 2×) has no member within them
 REACH_GAIN = 8.0
+# rad: without q_ref a band member this far outside at most (scanned_margin) is preferred to one
+# merely within LIMIT_TOL: the interval scan counts a θ1 feasible from −LIMIT_TOL / 2 on
+_KEEP = 0.25 * LIMIT_TOL
 
 
 def conditioned_tol(s4: float) -> float:
@@ -381,11 +384,12 @@ def fold_member(lengths, lower, upper, w, R, elbow, th1: float, s: int, *, q_ref
     on either limit, the band's ends, with ``q_ref`` the minimizer of D = Σ_j w_j (q_j −
     q_ref,j)² (q is linear in δ' across the band; q − q_ref taken within a half-turn), each
     clamped into the band, and :func:`_band_candidates`' (off a fold first, unless the computed
-    δ's member is inside by a margin ≥ 0 (:func:`scanned_margin`): where their linear model
-    has no δ' within the limits, no member is). The band is narrowed to
-    :func:`pose_band` next to the stretched elbow. Returns
-    (q (7 floats), within): the first candidate within the limits (with ``q_ref``, the one of
-    least D), else the computed δ's.
+    δ's member is inside by a margin ≥ 0 (:func:`scanned_margin`; ≥ −_KEEP at a fold): where
+    their linear model has no δ' within the limits, no member is). The band is narrowed to
+    :func:`pose_band` next to the stretched elbow. Returns (q (7 floats), within): the first
+    candidate within the limits, one whose margin is ≥ −_KEEP first (so that the interval
+    scan, which asks −LIMIT_TOL / 2, agrees where the members' margins scatter by ~1e-10 next
+    to θ4 = 1e-5); with ``q_ref``, the one of least D; else the computed δ's.
     """
     th4, gamma, _, (d_lo, d_hi) = elbow[6:10]
     sig = 1.0 if s == 0 else -1.0
@@ -400,7 +404,7 @@ def fold_member(lengths, lower, upper, w, R, elbow, th1: float, s: int, *, q_ref
     wts = [1.0] * 7 if weights is None else weights
     qs = [member(d0)]  # the computed δ (its cos and sin from k/r, unless snapped)
     in0 = within_limits(qs[0], lower, upper)
-    if q_ref is None and in0 and (fold or scanned_margin(qs[0], lower, upper) >= 0.0):
+    if q_ref is None and in0 and scanned_margin(qs[0], lower, upper) >= (-_KEEP if fold else 0.0):
         return qs[0], True
     band: list = []
     width = d_hi - d_lo
@@ -430,8 +434,9 @@ def fold_member(lengths, lower, upper, w, R, elbow, th1: float, s: int, *, q_ref
     if fold and d_hi > d_lo:
         qs += _band_candidates(member, qs[0], elbow[8], d_lo, d_hi, lower, upper, q_ref=q_ref, weights=wts)[0]
     inside = [within_limits(q, lower, upper) for q in qs]
-    dist = [0.0] * len(qs)  # without q_ref: the first candidate within the limits
-    if q_ref is not None:
+    if q_ref is None:  # the first candidate within the limits, one within −_KEEP first
+        dist = [0.0 if scanned_margin(q, lower, upper) >= -_KEEP else 1.0 for q in qs]
+    else:
         dist = [sum(c * (x - r) ** 2 for c, x, r in zip(wts, q, q_ref, strict=True)) for q in qs]
     i = min(range(len(qs)), key=lambda j: (not inside[j], dist[j], j))
     return qs[i], inside[i]
@@ -503,17 +508,21 @@ def _linear_range(q0, g, d0: float, d_lo: float, d_hi: float, lower, upper) -> t
     [l3 + l5, u3 + u5] (each angle taken within a half-turn of its range's middle; a quarter,
     so that a member on the range's edge keeps a margin above the interval scan's
     −LIMIT_TOL / 2); where that range is empty, θ3's and θ5's tolerance widened by
-    :func:`conditioned_tol` at θ4 = q0[3].
+    :func:`conditioned_tol` at θ4 = q0[3]; where that is empty too, the middle of the range
+    with every tolerance LIMIT_TOL / 2 (the one point (m, m)): next to θ4 = 1e-5 the model's
+    own error reaches ~4e-11 rad, and two limits with opposite slopes (θ5 at 1.7e5 rad/rad and
+    θ6 at −0.15) can leave no range at a quarter though q is a member.
     """
     x = list(q0)
     for j in (1, 2, 4, 5, 6):
         x[j] = _centered(q0[j], lower[j], upper[j])
     rows = [(x[j], g[j], lower[j], upper[j], j) for j in (1, 2, 4, 5, 6)]
     rows.append((x[2] + x[4], g[2] + g[4], lower[2] + lower[4], upper[2] + upper[4], 0))
-    for extra in (0.0, conditioned_tol(math.sin(q0[3]))):
+    cond = conditioned_tol(math.sin(q0[3]))
+    for base, extra in ((0.25 * LIMIT_TOL, 0.0), (0.25 * LIMIT_TOL, cond), (0.5 * LIMIT_TOL, cond)):
         a, b = d_lo, d_hi
         for x0, gj, lo, hi, j in rows:
-            t = 0.25 * LIMIT_TOL + (extra if j in (2, 4) else 0.0)
+            t = base + (extra if j in (2, 4) else 0.0)
             if gj == 0.0:
                 if not lo - t <= x0 <= hi + t:
                     a, b = 1.0, 0.0
@@ -521,7 +530,7 @@ def _linear_range(q0, g, d0: float, d_lo: float, d_hi: float, lower, upper) -> t
             u, v = d0 + (lo - t - x0) / gj, d0 + (hi + t - x0) / gj
             a, b = max(a, min(u, v)), min(b, max(u, v))
         if a <= b:
-            return a, b
+            return (a, b) if base < 0.5 * LIMIT_TOL else (0.5 * (a + b), 0.5 * (a + b))
     return None
 
 

@@ -405,10 +405,11 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
     regula falsi (superlinear, bracketing). Where the closed-form conditions fail at the
     bad end (a breakpoint), plain bisection of the feasibility is used.
 
-    An end at a θ2 or θ4 event (the closed-form conditions failing on the whole piece beyond
-    it) is the event's computed θ1, which is exact only to its rounding E
+    An end at a reach, θ2 or θ4 event (the closed-form conditions failing on the whole piece
+    beyond it) is the event's computed θ1, which is exact only to its rounding E
     (:func:`_event_error`: 3e-11 rad with θ2 on 90° and θ4 = 1e-4, where the seed on that
-    limit can lie outside it). It is moved outward by at most E, as far as the solution
+    limit can lie outside it; at a reach end next to the fold with θ4 = 1e-4 the branch went
+    on 1e-10 … 1e-9 past it). It is moved outward by at most E, as far as the solution
     there stays within the limits to half LIMIT_TOL, as every other end (θ2's and θ4's
     margins then join f; :func:`_past_event`).
     """
@@ -440,10 +441,10 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
         if not base_b:
             # reach, θ2 and θ4 are constant between the closed-form events, which are grid
             # points: if they fail at the midpoint they fail on all of (a, b), and a is the
-            # event (exact to its rounding, past which a θ2 or θ4 event's end may move)
-            ex_m, base_m, _ = evaluate(0.5 * (a + b))
-            if not base_m:
-                out[k] = _past_event(past, a, b, _event_error(lengths, wl, a) if ex_m else 0.0)
+            # event (exact to its rounding, past which the end may move)
+            _, base_m, _ = evaluate(0.5 * (a + b))
+            if not base_m:  # a reach end too: its computed θ1 is as inexact (1e-9 next to a fold)
+                out[k] = _past_event(past, a, b, _event_error(lengths, wl, a))
                 continue
             # else b is the event itself: the end is most often right at it
             c = b + (a - b) * 1e-11 / abs(b - a)

@@ -25,6 +25,7 @@
 #define BAND_SPAN 1e-11 /* closed_form.BAND_SPAN: rad of θ3, θ5 across δ's band that make it searched */
 #define BAND_POSE 1e-10 /* closed_form.BAND_POSE: m, the pose error of the band searched */
 #define REACH_GAIN 8.0  /* closed_form.REACH_GAIN: no member within the limits beyond this × the band's reach */
+#define KEEP (0.25 * LIMIT_TOL) /* closed_form._KEEP: a band member this far outside at most is preferred */
 #define SECTIONS 33
 #define BRACKET_TOL 1e-13
 #define DOUBLE_ROOT 1e-9 /* intervals._DOUBLE_ROOT */
@@ -329,7 +330,8 @@ static void fold_at(const Pose *P, const Elbow *e, double th1, int s, double d, 
 }
 
 /* closed_form._linear_range: the δ' within [dlo, dhi] where q0 + g (δ' − d0) is within the
- * limits (half LIMIT_TOL; else θ3's and θ5's conditioned_tol too) into ab; 0 where none */
+ * limits (a quarter LIMIT_TOL; else θ3's and θ5's conditioned_tol too; else the middle of the
+ * range at half LIMIT_TOL, one point) into ab; 0 where none */
 static int linear_range(const Pose *P, const double *q0, const double *g, double d0, double dlo, double dhi,
                         double *ab) {
     static const int J[5] = {1, 2, 4, 5, 6};
@@ -349,10 +351,12 @@ static int linear_range(const Pose *P, const double *q0, const double *g, double
     lo[5] = P->lo[2] + P->lo[4];
     hi[5] = P->hi[2] + P->hi[4];
     jj[5] = 0;
-    for (int pass = 0; pass < 2; pass++) {
-        double extra = pass == 0 ? 0.0 : conditioned_tol(sin(q0[3])), a = dlo, b = dhi;
+    double cond = conditioned_tol(sin(q0[3]));
+    for (int pass = 0; pass < 3; pass++) {
+        double base = pass < 2 ? 0.25 * LIMIT_TOL : 0.5 * LIMIT_TOL;
+        double extra = pass == 0 ? 0.0 : cond, a = dlo, b = dhi;
         for (int k = 0; k < 6; k++) {
-            double t = 0.25 * LIMIT_TOL + ((jj[k] == 2 || jj[k] == 4) ? extra : 0.0);
+            double t = base + ((jj[k] == 2 || jj[k] == 4) ? extra : 0.0);
             if (gg[k] == 0.0) {
                 if (!(lo[k] - t <= x[k] && x[k] <= hi[k] + t)) {
                     a = 1.0;
@@ -365,8 +369,8 @@ static int linear_range(const Pose *P, const double *q0, const double *g, double
             b = dmin(b, dmax(u, v));
         }
         if (a <= b) {
-            ab[0] = a;
-            ab[1] = b;
+            ab[0] = pass < 2 ? a : 0.5 * (a + b);
+            ab[1] = pass < 2 ? b : 0.5 * (a + b);
             return 1;
         }
     }
@@ -423,7 +427,7 @@ static int fold_pick(const Pose *P, const Elbow *e0, double th1, int s, const do
     forearm_and_wrist(P, &f, s, 0, qs[0]);
     double s4 = sin(qs[0][3]);
     int in0 = within(P, qs[0], ALL, 7, s4);
-    if (!qr && in0 && (e->fold || margin_of(P, qs[0]) >= 0.0)) {
+    if (!qr && in0 && margin_of(P, qs[0]) >= (e->fold ? -KEEP : 0.0)) {
         memcpy(q, qs[0], sizeof(qs[0]));
         return 1;
     }
@@ -474,10 +478,12 @@ static int fold_pick(const Pose *P, const Elbow *e0, double th1, int s, const do
     double best_d = INFINITY;
     for (int k = 0; k < n; k++) {
         int in = within(P, qs[k], ALL, 7, sin(qs[k][3]));
-        double d = 0.0;
+        double d = 0.0; /* without qr: 0 inside by −KEEP, else 1 (closed_form.fold_member) */
         if (qr)
             for (int j = 0; j < 7; j++) d += wt[j] * (qs[k][j] - qr[j]) * (qs[k][j] - qr[j]);
-        if (best < 0 || (in && !best_in) || (in == best_in && qr && d < best_d)) {
+        else
+            d = margin_of(P, qs[k]) >= -KEEP ? 0.0 : 1.0;
+        if (best < 0 || (in && !best_in) || (in == best_in && d < best_d)) {
             best = k;
             best_in = in;
             best_d = d;
@@ -966,7 +972,7 @@ static double refine_end(const Pose *P, double a, double b, int s) {
     base_and_f(P, b, s, &ex_b, &base_b, &fb);
     if (!base_b) {
         base_and_f(P, 0.5 * (a + b), s, &ex_c, &base_c, &fc);
-        if (!base_c) return past_event(P, a, b, s, ex_c ? event_error(P, a) : 0.0);
+        if (!base_c) return past_event(P, a, b, s, event_error(P, a)); /* a reach end too */
         c = b + (a - b) * 1e-11 / fabs(b - a);
         base_and_f(P, c, s, &ex_c, &base_c, &fc);
         if (base_c && fc >= 0.0) {
