@@ -242,7 +242,12 @@ def test_the_double_root_example(ik):
     T = ARM.fk(q)
     near = ik.nearest(T, q_ref)
     check_solution(near, T)
-    np.testing.assert_allclose(near, q, atol=1e-9)  # the only solution
+    # q is the only exact solution, but θ2 exceeds −90° by ~1.5e-2 (θ1 − ψ)² only: the θ1 within
+    # 2E of ψ (E = √(2 |δc|) = 3.8e-6, the double root's rounding: its probe at ψ − E, the end
+    # moved by E from there) have solutions within the limits' tolerance too (θ2 8.6e-13 past
+    # −90° at the end), nearer q_ref: the answer lies among them
+    assert distance(near, q_ref) <= distance(q, q_ref) + 1e-9
+    assert abs(near[0] - q[0]) <= 7.7e-6 and np.abs(near - q).max() <= 1e-5
     check_solution(ik.humanlike(T), T)
     for s in ik.solve_all(T):
         check_solution(s, T)
