@@ -20,6 +20,9 @@ The interval ends are also checked on the nearly stretched elbow (θ4 = 1e-3) wi
 limits, where θ3 and θ5 can both be outside their (widened) limits on opposite sides and the
 scalar and array closed forms used to differ by ~1e-10: an end the refinement accepted was
 refused by ``solve_batch``. The default run draws a few examples; ``-m slow`` many more.
+
+Open (strict xfail, ``TANGENT``): a branch whose feasible θ1 around q is a ~1e-10 rad window
+where the limit margin only touches 0 (a joint exactly on its limit), missed by the search.
 """
 
 import math
@@ -135,6 +138,27 @@ FOLD_FIXED = {
 def test_fold_fixed_cases(arm, ik, numpy_ik, name):
     q, noise = (np.array(x, dtype=float) for x in FOLD_FIXED[name])
     fold_check(arm, ik, numpy_ik, q, noise)
+
+
+# a held-out draw (also failing on main): on branch σ = +1 q's θ1 is a window of ~1e-10 rad only
+# (θ7 on its upper limit, θ6 1e-8 above its lower one, θ3 0.027 from −π, θ4 = 1.66; the margin
+# peaks at 4e-16 there): that branch's intervals miss it (the union holds q's θ1 through σ = −1),
+# and nearest(T, q_ref) answers 0.0227 from q_ref against q's 0.0175
+TANGENT = [-0.42802311741218335, 0.08280878231374511, -3.1686677925807913, 1.6635914175819548,
+           4.71975912689199, -0.7853981533974482, 0.7853981633974483]  # fmt: skip
+TANGENT_REF = [-0.41946199765318076, 0.07396634551853438, -3.1615443491735746, 1.6647816820222952,
+               4.711732665575739, -0.783127748565962, 0.7795407738504156]  # fmt: skip
+WINDOW = "a θ1 window of ~1e-10 rad where the margin only touches 0: the window search misses it"
+
+
+@pytest.mark.xfail(strict=True, reason=WINDOW)
+def test_tangent_window(arm, ik, numpy_ik):
+    q, q_ref = np.array(TANGENT), np.array(TANGENT_REF)
+    T = arm.fk(q)
+    for solver in (ik, numpy_ik):
+        assert in_intervals(q[0], solver.intervals(T, branch=1)), solver.compiled
+        s = solver.nearest(T, q_ref)
+        assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-9, solver.compiled
 
 
 @FAST
