@@ -84,6 +84,7 @@ _CLOSED = [0, 1, 3]  # θ1, θ2, θ4: the limits with closed-form events
 # the upper arm vertical and the wrist in the plane of θ1), which c = 1 + ε in floating point
 # would otherwise drop, and with it every point of the piece around it
 _DOUBLE_ROOT = 1e-9
+_DOUBLE_PROBES = 6  # θ1 = ψ ± E / 8^k, k < 6, join the breakpoints at a double root (E: _event_error)
 _BRACKET_TOL = 1e-13
 # rad a refined interval end may lie outside the θ3, θ5, θ6, θ7 limits: half LIMIT_TOL, so
 # the ends agree with the grid's feasibility (within LIMIT_TOL) and their solution is clipped
@@ -122,7 +123,8 @@ def closed_form_breakpoints(lengths, lower, upper, w) -> np.ndarray:
     """Return the θ1 values of the reach, θ4 and θ2 events.
 
     θ1 values (sorted, within θ1's limits, the limits included) of the reach, θ4 and θ2 events
-    (ψ ± acos c for every root c ∈ [−1, 1], and ψ or ψ + π for a root within 1e-9 of ±1).
+    (ψ ± acos c for every root c ∈ [−1, 1], and ψ or ψ + π for a root within 1e-9 of ±1,
+    with the θ1 at E / 8^k on either side, E its rounding bound (:func:`_event_error`), k < 6).
     """
     ls, lu, lf = lengths
     wx, wy, wz = (float(v) for v in w)
@@ -146,6 +148,13 @@ def closed_form_breakpoints(lengths, lower, upper, w) -> np.ndarray:
             th = ((psi if c > 0 else psi + math.pi) + math.pi) % (2.0 * math.pi) - math.pi
             if lo1 < th < hi1:
                 pts.append(th)
+                # and θ1 within its rounding E of it, at E / 8^k: the condition may hold on a
+                # window of up to E there, where a steep θ3 or θ5 limit can cut ψ itself off
+                e = _event_error(lengths, (wx, wy, wz), th)
+                for k in range(_DOUBLE_PROBES):
+                    for x in (th - e / 8.0**k, th + e / 8.0**k):
+                        if lo1 < x < hi1:
+                            pts.append(x)
         if -1.0 <= c <= 1.0:
             a = math.acos(c)
             for th in (psi + a, psi - a):
@@ -396,10 +405,11 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
     regula falsi (superlinear, bracketing). Where the closed-form conditions fail at the
     bad end (a breakpoint), plain bisection of the feasibility is used.
 
-    An end at a θ2 or θ4 event (the closed-form conditions failing on the whole piece beyond
-    it) is the event's computed θ1, which is exact only to its rounding E
+    An end at a reach, θ2 or θ4 event (the closed-form conditions failing on the whole piece
+    beyond it) is the event's computed θ1, which is exact only to its rounding E
     (:func:`_event_error`: 3e-11 rad with θ2 on 90° and θ4 = 1e-4, where the seed on that
-    limit can lie outside it). It is moved outward by at most E, as far as the solution
+    limit can lie outside it; at a reach end next to the fold with θ4 = 1e-4 the branch went
+    on 1e-10 … 1e-9 past it). It is moved outward by at most E, as far as the solution
     there stays within the limits to half LIMIT_TOL, as every other end (θ2's and θ4's
     margins then join f; :func:`_past_event`).
     """
@@ -431,10 +441,10 @@ def _refine_ends(lengths, lower, upper, w, R, good, bad, s) -> np.ndarray:
         if not base_b:
             # reach, θ2 and θ4 are constant between the closed-form events, which are grid
             # points: if they fail at the midpoint they fail on all of (a, b), and a is the
-            # event (exact to its rounding, past which a θ2 or θ4 event's end may move)
-            ex_m, base_m, _ = evaluate(0.5 * (a + b))
-            if not base_m:
-                out[k] = _past_event(past, a, b, _event_error(lengths, wl, a) if ex_m else 0.0)
+            # event (exact to its rounding, past which the end may move)
+            _, base_m, _ = evaluate(0.5 * (a + b))
+            if not base_m:  # a reach end too: its computed θ1 is as inexact (1e-9 next to a fold)
+                out[k] = _past_event(past, a, b, _event_error(lengths, wl, a))
                 continue
             # else b is the event itself: the end is most often right at it
             c = b + (a - b) * 1e-11 / abs(b - a)
@@ -470,23 +480,29 @@ _PROBE_FIRST = 1e-13  # rad past an event: the first probe of _past_event, then 
 
 
 def _event_error(lengths, w, th: float) -> float:
-    """Return E [rad], the rounding bound of a θ2 or θ4 event's computed θ1 = ``th``; 0 at a double root.
+    """Return E [rad], the rounding bound of a θ2 or θ4 event's computed θ1 = ``th``.
 
     The event is θ1 = ψ ± acos c with c = N / (2 l_s ρ) a ratio of sums of squares:
     N = ρ² + l_s² + w_z² + l_u² − l_f² ± 2 l_u w_z for θ2 (ρ² + l_s² + w_z² − d²max for θ4).
     Each of its ~12 operations, and the wrist w = p − l_h n itself, is exact to an ulp of
     the largest term, so |δc| ≤ 64 ε (ρ² + l_s² + w_z² + l_u² + l_f² + 2 l_u |w_z|) / (2 l_s ρ)
-    (a generous γ_n bound), and θ1 moves by |δc| / |sin(θ1 − ψ)|. Within ``_DOUBLE_ROOT``
-    of c = ±1 (a double root, where the event's two θ1 meet at ψ, put on the grid) E is 0.
+    (a generous γ_n bound), and θ1 moves by |δc| / |sin(θ1 − ψ)|, and never by more than
+    √(2 |δc|) (|acos(c + δc) − acos c| ≤ √(2 |δc|) for every c). Within ``_DOUBLE_ROOT``
+    of c = ±1 (a double root, where the event's two θ1 meet at ψ, put on the grid) E is
+    that √(2 |δc|): the condition can hold on up to that much around ψ, not at ψ only.
     """
     ls, lu, lf = lengths
     wx, wy, wz = w
     rho = math.sqrt(wx * wx + wy * wy)
-    sin = abs(math.sin(th - math.atan2(wy, wx)))
-    if rho <= 1e-12 or sin * sin <= 2.0 * _DOUBLE_ROOT:
+    if rho <= 1e-12:
         return 0.0
+    sin = abs(math.sin(th - math.atan2(wy, wx)))
     terms = rho * rho + ls * ls + wz * wz + lu * lu + lf * lf + 2.0 * lu * abs(wz)
-    return _EVENT_ULPS * math.ulp(1.0) * terms / (2.0 * ls * rho) / sin
+    dc = _EVENT_ULPS * math.ulp(1.0) * terms / (2.0 * ls * rho)
+    root = math.sqrt(2.0 * dc)
+    if sin * sin <= 2.0 * _DOUBLE_ROOT:
+        return root
+    return min(dc / sin, root)
 
 
 def _past_event(past, a: float, b: float, E: float) -> float:
