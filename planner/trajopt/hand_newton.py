@@ -113,9 +113,10 @@ MIN_WEIGHT = 1e-4
 #: Newton corrections of the rows that bring a trial point back onto them (else its step is
 #: halved), and the residual [m, rad] they bring it to.
 _PROJECTIONS = 6
-#: A step cut shorter than this fraction at a bound is not taken: the bound joins the active
-#: set at once and the step is solved again with it.
-_MIN_CUT = 1e-6
+#: [rad] An active bound's point within this of it stays active for the next step's QP.
+_ON = 1e-9
+#: Iterations of a step's QP (bounds added and released) before the run is declined.
+_QP_ITER = 1000
 #: [rad] How far beyond its bound an inactive Bézier point may be carried by rounding before
 #: it joins the active set (the answer is held to its bounds to :data:`ROW_TOL`).
 _BEYOND = 1e-13
@@ -466,6 +467,13 @@ class _Bounds:
         if spline.end_free:  # the last interval's P1 = P2 = q_N = q_end, the same bounds: the knot's row
             self.movable[3 * N - 2 : 3 * N] = False
         self.active: list[tuple[int, int, int]] = []
+        # every point's coefficients (3N + 1, P) on the variable blocks (the same for every joint)
+        self.coefficient_matrix = np.zeros((self.k.size, self.P))
+        for a in range(4):
+            slot = self.slots[self.k, a]
+            used = slot >= 0
+            np.add.at(self.coefficient_matrix, (np.nonzero(used)[0], slot[used]), self.coef[used, a])
+        self._mask: tuple[tuple, np.ndarray] | None = None  # inactive()'s, by the active set
 
     def values(self, C: np.ndarray) -> np.ndarray:
         """Return the Bézier points (3N + 1, n) of control points C (N + 3, n) (linear in C)."""
@@ -492,32 +500,30 @@ class _Bounds:
             )
         return out
 
-    def coefficients(self, p: int) -> np.ndarray:
-        """Return point p's coefficients (P,) on the variable blocks (the same for every joint)."""
-        out = np.zeros(self.P)
-        for a, slot in enumerate(self.slots[self.k[p]]):
-            if slot >= 0:
-                out[slot] += self.coef[p, a]
-        return out
-
     def inactive(self) -> np.ndarray:
         """Return the mask (3N + 1, n) of the movable points the active set neither holds nor determines.
 
         Determined: a point whose coefficients are a combination of the active points' of its
         joint (e.g. P1, P2 of the last interval and the last knot, all q_end for a free end; or
         every point of a segment at rest on a limit): its row would make the system singular.
+        Only a point whose coefficients lie on the active points' blocks can be one; the
+        mask is kept until the active set changes.
         """
+        key = tuple(self.active)
+        if self._mask is not None and self._mask[0] == key:
+            return self._mask[1]
         mask = np.broadcast_to(self.movable[:, None], self.lo.shape).copy()
         for j in {j for _, j, _ in self.active}:
             held = [p for p, jj, _ in self.active if jj == j]
             mask[held, j] = False
-            rows = np.array([self.coefficients(p) for p in held])
+            rows = self.coefficient_matrix[held]
             support = np.any(rows != 0.0, axis=0)
+            inside = ~np.any(self.coefficient_matrix[:, ~support] != 0.0, axis=1)
             rank = np.linalg.matrix_rank(rows)
-            for p in np.nonzero(mask[:, j])[0]:
-                c = self.coefficients(int(p))
-                if not np.any(c[~support]) and np.linalg.matrix_rank(np.vstack([rows, c])) == rank:
+            for p in np.nonzero(mask[:, j] & inside)[0]:
+                if np.linalg.matrix_rank(np.vstack([rows, self.coefficient_matrix[p]])) == rank:
                     mask[p, j] = False
+        self._mask = key, mask
         return mask
 
     def beyond(self, C: np.ndarray, mask: np.ndarray) -> float:
@@ -539,6 +545,20 @@ class _Bounds:
                 self.active.append((int(p), int(j), side))
                 added = True
         return added
+
+    def settle(self, C: np.ndarray) -> None:
+        """Keep the active bounds C is on (within :data:`_ON`), and add the points beyond theirs.
+
+        A step the line search shortened leaves the bounds its QP added off them: inactive
+        again (the next QP adds them back where they bind).
+        """
+        V = self.values(C)
+        self.active = [
+            (p, j, side)
+            for p, j, side in self.active
+            if abs(V[p, j] - (self.hi[p, j] if side > 0 else self.lo[p, j])) <= _ON
+        ]
+        self.activate_beyond(C)
 
     def blocking(self, C: np.ndarray, D: np.ndarray) -> tuple[float, tuple[int, int, int] | None]:
         """Return (α, bound): the first crossing α ∈ (0, 1) of an inactive bound along C + αD, or (1, None).
@@ -751,7 +771,6 @@ def newton(
     target: np.ndarray | None = None,
     q_goal: np.ndarray | None = None,
     free: np.ndarray | None = None,
-    limits: tuple[np.ndarray, np.ndarray] | None = None,
     bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict | None:
     """Solve the hand cost through ``vias`` by Newton's method on the KKT system (module docstring).
@@ -776,11 +795,6 @@ def newton(
         The hand position at the end, or the end configuration (exactly one).
     free : array of bool (m,), optional
         Which via times are variables.
-    limits : (array (n,), array (n,)), optional
-        Joint limits [rad] the caller will hold the answer to: the run is declined once a
-        full exact Newton step of size d leaves a knot beyond them by more than d (the
-        answer, ~d² from there at quadratic convergence, would leave them too). Not with
-        ``bounds``.
     bounds : (array (3N + 1, n), array (3N + 1, n)), optional
         The whole NLP's bounds lo ≤ b ≤ hi [rad] on the Bézier points b of the motion
         (:class:`_Bounds`: per interval its knot, P1, P2; then the last knot), held as an
@@ -818,7 +832,6 @@ def newton(
         pb.bounds = _Bounds(spline, *bounds)
         if pb.bounds.activate_beyond(C):  # the start must be within them
             return None
-        limits = None
     lam: np.ndarray | None = None
     rho, last = 0.0, np.inf  # last: the size of the last step when it was a full Newton step
     gauss_newton = 0  # Gauss–Newton steps taken
@@ -859,8 +872,8 @@ def newton(
                 }
         if iteration == MAX_ITER:
             return None
-        if pb.bounds is not None and pb.bounds.activate_beyond(C):  # a projection's rounding
-            hessian = None
+        if pb.bounds is not None:  # the set the step's QP starts from: the bounds C is on
+            pb.bounds.settle(C)
         if last <= REUSE_STEP and hessian is not None:
             # the last Hessian again (a chord step): after a full step this short it changed by
             # O(step), so the step still contracts the error by O(step); the rows are new
@@ -881,49 +894,27 @@ def newton(
             if rho > 0:  # the penalty ρ‖g‖²/2 on the time rows too
                 H_cs, H_ss = H_cs + rho * A.T @ A_s, H_ss + rho * A_s.T @ A_s
             hessian = (factor, H_cs, H_ss) if exact else None
-        A, A_s = np.vstack([r.A for r in rows]), _time_columns(rows, free_idx, pb)
+        via = len(pb.rows)  # the via rows' groups (the active bounds' after them)
         try:
-            kkt = _Kkt(factor, A, A_s, H_cs, H_ss)
+            found = _qp_step(
+                pb, C, factor, rows[:via], _time_columns(rows[:via], free_idx, pb), (H_cs, H_ss), grad
+            )
         except LinAlgError:  # dependent rows (a degenerate active set): the whole NLP's interior point
             return None
-        d_c, d_s, lam_new = kkt.step(grad, np.zeros(m_s), g)
-        lam = lam_new - rho * g  # the multipliers of the unpenalized system
-        cut, blocking = 1.0, None
-        if pb.bounds is not None:  # the step ends at the first bound it would cross
-            D = spline.control_points(d_c.reshape(spline.P, layout.n), np.zeros(layout.n), np.zeros(layout.n))
-            cut, blocking = pb.bounds.blocking(C, D)
-            if blocking is not None and cut < _MIN_CUT:  # on the bound already: hold it, step again
-                pb.bounds.active.append(blocking)
-                last, hessian = np.inf, None
-                continue
-        accepted = _line_search(
-            pb, kkt, (C, s, f, lam), (d_c, d_s), free_idx, float(grad @ d_c), alpha=cut, blocking=blocking
-        )
+        if found is None:
+            return None
+        d_c, d_s, lam, kkt = found
+        lam[: pb.size] -= rho * g[: pb.size]  # the multipliers of the unpenalized system
+        accepted = _line_search(pb, kkt, (C, s, f, lam), (d_c, d_s), free_idx, float(grad @ d_c))
         if accepted is None:
             return None
         C, s, alpha = accepted
-        if blocking is not None and alpha == cut:
-            pb.bounds.active.append(blocking)  # type: ignore[union-attr]  # blocking is None without bounds
-            hessian = None
         step = max(float(np.max(np.abs(d_c))), float(np.max(np.abs(d_s), initial=0.0)))
         last = step if alpha == 1.0 and exact else np.inf
-        wrong = _wrong_sign(pb, lam, grad) if last <= REUSE_STEP else None
-        if wrong is not None:  # near the set's stationary point, a bound pulling the wrong way: release it
-            del pb.bounds.active[wrong]  # type: ignore[union-attr]  # wrong is None without bounds
-            lam = np.delete(lam, pb.size + wrong)
-            last, hessian = np.inf, None
-        if limits is not None and last < np.inf and _beyond(layout, spline.knots(C), limits) > step:
-            return None
         gauss_newton += not exact
         if gauss_newton > MAX_GAUSS_NEWTON:  # far from a convex region: the whole NLP's interior point
             return None
     return None
-
-
-def _beyond(layout: Layout, x: np.ndarray, limits: tuple[np.ndarray, np.ndarray]) -> float:
-    """Return max_k,j max(q_kj − upper_j, lower_j − q_kj) [rad] of the knot positions of x (≤ 0 within)."""
-    Q = layout.split(x)[0]
-    return float(max(np.max(Q - limits[1]), np.max(limits[0] - Q)))
 
 
 def _gauss_newton_factor(pb: _Problem, Y: np.ndarray) -> np.ndarray:
@@ -950,29 +941,76 @@ def _wrong_sign(pb: _Problem, lam: np.ndarray, grad: np.ndarray) -> int | None:
     return worst if signed[worst] < -KKT_TOL * max(1.0, float(np.max(np.abs(grad)))) else None
 
 
-def _line_search(
-    pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: float, *, alpha: float = 1.0, blocking=None
+def _qp_step(
+    pb: _Problem, C: np.ndarray, factor, via_rows: list[_Rows], A_s: np.ndarray, H_time, grad: np.ndarray
 ):
+    """Return (d_c, d_s, λ, the KKT system of its rows) of the step's QP at control points C, or None.
+
+    The QP: minimize ½ dᵀ H d + ∇fᵀ d (H the ``factor``'s metric, H_time = (H_cs, H_ss) its
+    free-time blocks) subject to the via rows' linearization A d + A_s d_s = −g and the
+    joint-limit bounds lo ≤ b(C + d) ≤ hi (linear in C: exact), by a primal active-set
+    method from d = 0 and the bounds C is on: each iteration solves the equality QP of the
+    working set (the via rows and the active bounds) with :class:`_Kkt`; a move toward it
+    that would cross an inactive bound stops at the first crossing (:meth:`_Bounds.blocking`)
+    and the bound joins the set; at the equality QP's solution the bound whose multiplier
+    has the most wrong sign (:func:`_wrong_sign`) leaves it; else it is the QP's solution, its
+    working set left in ``pb.bounds.active``. λ: the via rows' multipliers, then the active
+    bounds'. None after :data:`_QP_ITER` iterations; LinAlgError where the rows are dependent.
+    The step, of a convex QP from the feasible d = 0 (the rows held by the line search), is a
+    descent direction: ∇fᵀd ≤ −½ dᵀHd.
+    """
+    spline, bounds, n = pb.spline, pb.bounds, pb.n
+    A_via, g_via = np.vstack([r.A for r in via_rows]), np.concatenate([r.g for r in via_rows])
+    H_cs, H_ss = H_time
+    m_s = A_s.shape[1]
+    if bounds is None:
+        kkt = _Kkt(factor, A_via, A_s, H_cs, H_ss)
+        return (*kkt.step(grad, np.zeros(m_s), g_via), kkt)
+    zero = np.zeros(n)
+    D = np.zeros_like(C)  # the active-set iterate's step in the control points
+    for _ in range(_QP_ITER):
+        extra = bounds.rows(spline, C)
+        A = np.vstack([A_via, *(r.A for r in extra)])
+        A_all_s = np.vstack([A_s, np.zeros((len(extra), m_s))])
+        kkt = _Kkt(factor, A, A_all_s, H_cs, H_ss)
+        d_c, d_s, lam = kkt.step(grad, np.zeros(m_s), np.r_[g_via, [float(r.g[0]) for r in extra]])
+        target = spline.control_points(d_c.reshape(spline.P, n), zero, zero)
+        alpha, blocking = bounds.blocking(C + D, target - D)
+        if blocking is not None:
+            D = D + alpha * (target - D)
+            bounds.active.append(blocking)
+            continue
+        D = target
+        wrong = _wrong_sign(pb, lam, grad)
+        if wrong is not None:
+            del bounds.active[wrong]
+            continue
+        return d_c, d_s, lam, kkt
+    return None
+
+
+def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: float):
     """Return (C, s, α) of the accepted step from ``point`` along ``direction``, or None.
 
-    ``point`` = (C, s, f, λ), ``direction`` = (d_c, d_s), ``slope`` = ∇fᵀd_c. Feasible
-    steps: the trial point α d, projected back onto the rows by Newton's corrections within
-    the span of H⁻¹Aᵀ (the rows' Jacobian taken at the trial point: quadratic convergence,
+    ``point`` = (C, s, f, λ), ``direction`` = (d_c, d_s) (the QP's, :func:`_qp_step`),
+    ``slope`` = ∇fᵀd_c. Feasible steps: the trial point α d, projected back onto the via rows
+    by Newton's corrections within the span of H⁻¹Aᵀ that leave the active bounds' rows
+    unchanged (the rows' Jacobian taken at the trial point: quadratic convergence,
     :data:`_PROJECTIONS` at most, to :data:`_PROJECTED`), accepted where the Lagrangian
     decreases (Armijo, within its rounding at the answer, ~1e-13 of f over 49 intervals);
-    else α halved, down to 10⁻⁸. ``alpha``: the first trial (the step cut at a bound);
-    ``blocking``: that bound (point, joint, side). A step cut at a bound may carry points
-    over their bounds by :data:`_CARRY` (the projection moves the bound and its neighbours,
-    crossing at nearly the same α, by O(α²d²)): they join the active set and the next
-    Newton step, their rows linear, removes their residuals.
+    else α halved, down to 10⁻⁸. Within the bounds: b(C + αd) is between b(C) and b(C + d),
+    both within them; the corrections (O(α²d²)) may carry an inactive point over by
+    :data:`_CARRY` (it joins the active set at the next step, :meth:`_Bounds.settle`),
+    farther and the step is halved.
     """
     spline = pb.spline
     C, s, f, lam = point
     d_c, d_s = direction
     c_vars = spline.variables(C)
     P, n = c_vars.shape
+    m = pb.size
     free_points = None if pb.bounds is None else pb.bounds.inactive()
-    carry = _CARRY if blocking is not None else _BEYOND
+    alpha = 1.0
     while alpha > 1e-8:
         s_try = s.copy()
         s_try[free_idx] += alpha * d_s
@@ -980,16 +1018,17 @@ def _line_search(
         for _ in range(_PROJECTIONS if _ordered(s_try) else 0):
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
             g_try, rows_try, _ = pb.evaluate_rows(C_try, s_try, jacobian=True)
-            if float(np.max(np.abs(g_try), initial=0.0)) <= _PROJECTED:
-                if free_points is not None and pb.bounds.beyond(C_try, free_points) > carry:  # type: ignore[union-attr]
+            if float(np.max(np.abs(g_try[:m]), initial=0.0)) <= _PROJECTED:
+                if free_points is not None and pb.bounds.beyond(C_try, free_points) > _CARRY:  # type: ignore[union-attr]
                     break  # the projection carried a point over its bound: a shorter step
-                merit = pb.cost(C_try) + float(lam @ g_try)
+                merit = pb.cost(C_try) + float(lam[:m] @ g_try[:m])
                 if merit <= f + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
                     return C_try, s_try, alpha
                 break
             A_try = np.vstack([r.A for r in rows_try])
+            target = np.r_[g_try[:m], np.zeros(g_try.size - m)]  # the active bounds' rows kept
             try:
-                c_try = c_try - (kkt.X @ np.linalg.solve(A_try @ kkt.X, g_try)).reshape(P, n)
+                c_try = c_try - (kkt.X @ np.linalg.solve(A_try @ kkt.X, target)).reshape(P, n)
             except np.linalg.LinAlgError:  # dependent rows at the trial point: a shorter step
                 break
         alpha /= 2.0

@@ -552,8 +552,11 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
                     if pb.cost == "joint":
                         return reduced
                     guess = reduced[0], reduced[4]  # the hand cost starts from the joint-cost optimum
-                if by_newton and reduced is not None:
-                    found = _solve_newton(pb, kind, end, guess, free, bounds_, vel, info, prior=reduced[2])
+                if by_newton and guess is None:  # no joint-cost optimum: the QP through the IK configurations
+                    guess = _joint_guess(pb, q_last, configurations)
+                if by_newton and guess is not None:
+                    prior = None if reduced is None else reduced[2]
+                    found = _solve_newton(pb, kind, end, guess, free, bounds_, vel, info, prior=prior)
                     if found is not None:
                         return found
                 by_newton = False
@@ -659,8 +662,7 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
         # the joint limits as an active set at given times; with free times the run declines
         # once it leaves them (an active set there reached a local optimum 2.5e-4 above the
         # whole NLP's: iiwa7, w = 1e-4, tests/test_trajopt_hand_newton.py's weight family)
-        bounds=None if np.any(free) else _bezier_point_bounds(pb, end, bounds_),
-        limits=checked_limits(arm, pb.q0, end) if np.any(free) else None,
+        bounds=_bezier_point_bounds(pb, end, bounds_),
     )
     if found is None:
         return None
