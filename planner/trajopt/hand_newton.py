@@ -112,7 +112,7 @@ MAX_GAUSS_NEWTON = 30
 MIN_WEIGHT = 1e-4
 #: Newton corrections of the rows that bring a trial point back onto them (else its step is
 #: halved), and the residual [m, rad] they bring it to.
-_PROJECTIONS = 6
+_PROJECTIONS = 12
 #: [rad] An active bound's point within this of it stays active for the next step's QP.
 _ON = 1e-9
 #: Iterations of a step's QP (bounds added and released) before the run is declined.
@@ -120,9 +120,6 @@ _QP_ITER = 1000
 #: [rad] How far beyond its bound an inactive Bézier point may be carried by rounding before
 #: it joins the active set (the answer is held to its bounds to :data:`ROW_TOL`).
 _BEYOND = 1e-13
-#: [rad] How far a step cut at a bound may carry the points over their bounds (they join
-#: the active set); farther, the step is halved.
-_CARRY = 1e-6
 #: A point whose change along a step is below this fraction of the step is not moving (rounding).
 _MOVES = 1e-9
 _PROJECTED = 1e-12
@@ -302,63 +299,98 @@ def _residual_jacobian(arm):
     return ca.Function("residual_jacobian", [y, h], [ca.densify(ca.jacobian(ca.vertcat(*nodes), y))])
 
 
-def _library_key(arm) -> str:
-    """Return the cache key of an arm's compiled interval functions.
+def _library_key(arm, label: str) -> str:
+    """Return the cache key of an arm's compiled functions ``label`` ("interval" or "residual").
 
-    From the arm, CasADi's version, the sources that build them and their compiler flags.
+    From the arm, CasADi's version, the sources that build them and their compiler flags
+    (the residual Jacobian's: also this module, which writes it).
     """
     import casadi as ca
 
     from planner.trajopt import nlp
 
+    sources = (
+        nlp._SOURCES[:1] + nlp._SOURCES[2:] + ((os.path.abspath(__file__),) if label == "residual" else ())
+    )
     record = {
         "arm": nlp._arm_record(arm)[:4],
         "casadi": ca.__version__,  # type: ignore[attr-defined]  # casadi.pyi omits __version__
-        "sources": [file_digest(path) for path in nlp._SOURCES[:1] + nlp._SOURCES[2:]],
+        "sources": [file_digest(path) for path in sources],
         "cflags": nlp._CFLAGS,
     }
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:32]
 
 
-def _interval_library(arm):
-    """Return (interval_cost, jac_interval_cost, interval_hess) of ``arm``, compiled, or None.
+def _recorded_library(arm, label: str, build):
+    """Return the path of an arm's compiled library ``label``, from its record or ``build()``, or None.
 
-    The library :func:`planner.trajopt.nlp._compiled` builds (and caches) from
-    :func:`planner.trajopt.nlp._interval_functions`; its path is kept in the cache folder
-    under :func:`_library_key`, so a later process loads it without generating its C again
-    (~1.4 s for ARMAR). None when compiling is disabled or fails (the caller declines).
+    The path is kept in the cache folder under :func:`_library_key`, so a later process loads
+    the library without generating its C again (~1.4 s for ARMAR's interval functions).
+    ``build``: () → the library's path (compiled by :func:`planner.trajopt.nlp._compiled`),
+    or None where compiling fails. None when compiling is disabled.
     """
-    import casadi as ca
-
-    from planner.trajopt import nlp
-
     if not compile_enabled():
         return None
     folder = cache_dir()
     usable = cache_problem(folder) is None
-    record = os.path.join(folder, f"hand-library-{_library_key(arm)}.json")
-    library = None
+    record = os.path.join(folder, f"hand-library-{_library_key(arm, label)}.json")
     raw = read_checked(record) if usable else None
     if raw is not None:
         with contextlib.suppress(ValueError, KeyError, TypeError):
             path, digest = json.loads(raw)["library"]
             from planner._native import trusted_library
 
-            library = path if trusted_library(path, digest) else None
-    if library is None:
+            if trusted_library(path, digest):
+                return path
+    library = build()
+    if library is not None and usable:
+        with contextlib.suppress(OSError):
+            store_checked(record, json.dumps({"library": [library, file_digest(library)]}).encode())
+    return library
+
+
+def _interval_library(arm):
+    """Return (interval_cost, jac_interval_cost, interval_hess) of ``arm``, compiled, or None.
+
+    The library :func:`planner.trajopt.nlp._compiled` builds (and caches) from
+    :func:`planner.trajopt.nlp._interval_functions` (:func:`_recorded_library`). None when
+    compiling is disabled or fails (the caller declines).
+    """
+    import casadi as ca
+
+    from planner.trajopt import nlp
+
+    def build():
         if arm not in nlp._COMPILED:
             functions = nlp._interval_functions(arm)
             tag = re.sub(r"[^A-Za-z0-9]+", "_", f"hand_jerk_{arm.name}_{arm.n}")  # as HandNLP's
             nlp._COMPILED[arm] = nlp._compiled(list(functions), tag, differentiated=[functions[0]])
         compiled = nlp._COMPILED[arm]
-        if compiled is None:
-            return None
-        library = compiled[1]
-        if usable:
-            with contextlib.suppress(OSError):
-                store_checked(record, json.dumps({"library": [library, file_digest(library)]}).encode())
+        return None if compiled is None else compiled[1]
+
+    library = _recorded_library(arm, "interval", build)
+    if library is None:
+        return None
     cost = ca.external("interval_cost", library)
     return cost, cost.jacobian(), ca.external("interval_hess", library)
+
+
+def _residual_library(arm):
+    """Return :func:`_residual_jacobian` of ``arm`` compiled (a CasADi external), or None.
+
+    (The SX virtual machine took ~3.5 ms per call mapped over ARMAR's 49 intervals.)
+    """
+    import casadi as ca
+
+    from planner.trajopt import nlp
+
+    def build():
+        tag = re.sub(r"[^A-Za-z0-9]+", "_", f"hand_residual_{arm.name}_{arm.n}")
+        compiled = nlp._compiled([_residual_jacobian(arm)], tag)
+        return None if compiled is None else compiled[1]
+
+    library = _recorded_library(arm, "residual", build)
+    return None if library is None else ca.external("residual_jacobian", library)
 
 
 def _functions(arm, N: int) -> dict | None:
@@ -366,7 +398,7 @@ def _functions(arm, N: int) -> dict | None:
 
     {"point", "point_jacobian": :func:`_hand_point`, "maps": the interval cost, its
     gradient and Hessian mapped over N intervals, "residual_jacobian": :func:`_residual_jacobian`
-    mapped over them (CasADi's virtual machine)}.
+    mapped over them (compiled, :func:`_residual_library`; else CasADi's virtual machine)}.
     """
     from planner.trajopt import nlp
 
@@ -377,7 +409,10 @@ def _functions(arm, N: int) -> dict | None:
     if per_arm["library"] is None:
         return None
     if N not in per_arm:
-        residual = per_arm.setdefault("residual_jacobian", _residual_jacobian(arm))
+        if "residual_jacobian" not in per_arm:
+            compiled = _residual_library(arm)
+            per_arm["residual_jacobian"] = _residual_jacobian(arm) if compiled is None else compiled
+        residual = per_arm["residual_jacobian"]
         per_arm[N] = [nlp._mapped(fn, N) for fn in per_arm["library"]], nlp._mapped(residual, N)
     maps, residual_map = per_arm[N]
     return {
@@ -888,7 +923,7 @@ def newton(
                 exact = True
             except LinAlgError:  # not yet where the Lagrangian is convex on the rows: Gauss–Newton
                 try:
-                    factor, rho, exact = _gauss_newton_factor(pb, Y), 0.0, False
+                    factor, rho, exact = _gauss_newton_factor(pb, Y, blocks), 0.0, False
                 except LinAlgError:
                     return None
             if rho > 0:  # the penalty ρ‖g‖²/2 on the time rows too
@@ -917,16 +952,24 @@ def newton(
     return None
 
 
-def _gauss_newton_factor(pb: _Problem, Y: np.ndarray) -> np.ndarray:
-    """Return the banded Cholesky factor of the Gauss–Newton Hessian H_GN at the pieces Y (N, 4, n).
+def _gauss_newton_factor(pb: _Problem, Y: np.ndarray, blocks: np.ndarray) -> np.ndarray:
+    """Return the banded Cholesky factor of (1 − μ) H + μ H_GN at pieces Y (N, 4, n), least μ of ¼ ½ ¾ 1.
 
+    H: the exact Hessian's interval ``blocks`` (indefinite here); the Gauss–Newton Hessian
     H_GN = Σ_k (interval k's h JᵀJ + 2wh on its jerks) (:meth:`_Problem.gauss_newton_blocks`),
-    positive definite for w > 0; the hand rows' curvature λᵀ∇²p in the control points is left
-    out (the constrained Gauss–Newton step), their curvature in the free times kept (without it
-    the times' steps overshoot: halved at every step in the benchmark's free-time case).
-    Raises LinAlgError where rounding leaves it indefinite (w ≈ 0).
+    positive definite for w > 0, leaves out the hand rows' curvature λᵀ∇²p in the control
+    points (the constrained Gauss–Newton step) and the residuals' (their curvature in the free
+    times is kept: without it the times' steps overshoot, halved at every step in the
+    benchmark's free-time case). The blend keeps what it can of the exact curvature
+    (ARMAR, 5 hand positions at w = 1e-4: 15 steps against 19 with μ = 1 always). Raises
+    LinAlgError where rounding leaves even H_GN indefinite (w ≈ 0).
     """
-    return cholesky_banded(pb.spline.band(pb.gauss_newton_blocks(Y)), lower=True, check_finite=False)
+    gauss_newton = pb.gauss_newton_blocks(Y)
+    for mu in (0.25, 0.5, 0.75):
+        with contextlib.suppress(LinAlgError):
+            ab = pb.spline.band((1 - mu) * blocks + mu * gauss_newton)
+            return cholesky_banded(ab, lower=True, check_finite=False)
+    return cholesky_banded(pb.spline.band(gauss_newton), lower=True, check_finite=False)
 
 
 def _wrong_sign(pb: _Problem, lam: np.ndarray, grad: np.ndarray) -> int | None:
@@ -999,9 +1042,9 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
     :data:`_PROJECTIONS` at most, to :data:`_PROJECTED`), accepted where the Lagrangian
     decreases (Armijo, within its rounding at the answer, ~1e-13 of f over 49 intervals);
     else α halved, down to 10⁻⁸. Within the bounds: b(C + αd) is between b(C) and b(C + d),
-    both within them; the corrections (O(α²d²)) may carry an inactive point over by
-    :data:`_CARRY` (it joins the active set at the next step, :meth:`_Bounds.settle`),
-    farther and the step is halved.
+    both within them; where the corrections carry an inactive point over its bound, it
+    joins the active set and the corrections continue with its row brought to its bound
+    (H⁻¹ of its row added to the span): the accepted point is within every bound.
     """
     spline = pb.spline
     C, s, f, lam = point
@@ -1009,29 +1052,43 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
     c_vars = spline.variables(C)
     P, n = c_vars.shape
     m = pb.size
-    free_points = None if pb.bounds is None else pb.bounds.inactive()
+    working = None if pb.bounds is None else list(pb.bounds.active)
     alpha = 1.0
     while alpha > 1e-8:
         s_try = s.copy()
         s_try[free_idx] += alpha * d_s
         c_try = c_vars + alpha * d_c.reshape(P, n)
+        X = kkt.X
+        if working is not None:
+            pb.bounds.active = list(working)  # type: ignore[union-attr]  # working is None without bounds
         for _ in range(_PROJECTIONS if _ordered(s_try) else 0):
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
             g_try, rows_try, _ = pb.evaluate_rows(C_try, s_try, jacobian=True)
-            if float(np.max(np.abs(g_try[:m]), initial=0.0)) <= _PROJECTED:
-                if free_points is not None and pb.bounds.beyond(C_try, free_points) > _CARRY:  # type: ignore[union-attr]
-                    break  # the projection carried a point over its bound: a shorter step
-                merit = pb.cost(C_try) + float(lam[:m] @ g_try[:m])
-                if merit <= f + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
-                    return C_try, s_try, alpha
-                break
+            carried = g_try.size - m - (0 if working is None else len(working))  # rows of bounds held here
+            if (
+                float(np.max(np.abs(np.r_[g_try[:m], g_try[g_try.size - carried :]]), initial=0.0))
+                <= _PROJECTED
+            ):
+                if working is not None and pb.bounds.activate_beyond(C_try):  # type: ignore[union-attr]
+                    g_try, rows_try, _ = pb.evaluate_rows(C_try, s_try, jacobian=True)
+                    new = g_try.size - X.shape[1]  # the bounds just added: one row each, last
+                    added = np.vstack([r.A for r in rows_try[len(rows_try) - new :]])
+                    X = np.hstack([X, cho_solve_banded((kkt.factor, True), added.T, check_finite=False)])
+                    carried = g_try.size - m - len(working)
+                else:
+                    merit = pb.cost(C_try) + float(lam[:m] @ g_try[:m])
+                    if merit <= f + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
+                        return C_try, s_try, alpha
+                    break
             A_try = np.vstack([r.A for r in rows_try])
-            target = np.r_[g_try[:m], np.zeros(g_try.size - m)]  # the active bounds' rows kept
+            target = np.r_[g_try[:m], np.zeros(g_try.size - m - carried), g_try[g_try.size - carried :]]
             try:
-                c_try = c_try - (kkt.X @ np.linalg.solve(A_try @ kkt.X, target)).reshape(P, n)
+                c_try = c_try - (X @ np.linalg.solve(A_try @ X, target)).reshape(P, n)
             except np.linalg.LinAlgError:  # dependent rows at the trial point: a shorter step
                 break
         alpha /= 2.0
+    if working is not None:
+        pb.bounds.active = working  # type: ignore[union-attr]  # working is None without bounds
     return None
 
 
