@@ -95,3 +95,66 @@ def test_the_limit_family_equals_the_whole_nlp_or_declines(arm, monkeypatch, see
     assert _limit_distance(arm, fast) >= 0.0 and all(rec["error"] <= 1e-9 for rec in fast.info["via"])
     if fast.info["solver"] == "newton":
         assert fast.info["kkt_residual"] <= 1e-7 and _limit_distance(arm, fast) >= 0.0
+
+
+def test_the_step_qp_is_the_dense_qp(arm):
+    """A step's QP over the Bézier-point bounds (hand_newton's active set) against daqp on the same dense QP.
+
+    minimize ½ dᵀHd + ∇fᵀd subject to the hand rows' linearization A d = −g and
+    lo ≤ b(C + d) ≤ hi, with bounds 0.01 or 1 rad from the start's points (several bind)
+    and H the Gauss–Newton Hessian: a convex QP, so one minimizer, here assembled densely.
+    """
+    from qpsolvers import solve_qp
+    from scipy.linalg import cholesky_banded
+
+    from planner.trajopt import hand_newton
+    from planner.trajopt.hand_newton import Spline
+    from planner.trajopt.transcription import Layout, Solution
+
+    layout = Layout(arm.n, 12)
+    functions = hand_newton._functions(arm, layout.intervals)
+    if functions is None:
+        pytest.skip("no compiled interval functions (PLANNER_COMPILE=0 or no compiler)")
+    spline = Spline(layout, end_free=True)
+    rng = np.random.default_rng(7)
+    s = np.array([0.3, 0.6])
+    # a start on the rows (the QP from d = 0 feasible, as in Newton's run): the vias its own hand positions
+    path = Q0 + np.linspace(0.0, 1.0, layout.intervals + 3)[:, None] ** 2 * (QG - Q0)
+    C = spline.control_points(spline.variables(path), Q0, None)
+    sol = Solution.from_normalized(layout, spline.knots(C), 1.0)
+    via = tuple(Via.hand(arm.position(sol.sample(np.array([t]))[0][0]), t=t * T) for t in s)
+    pb = hand_newton._Problem(
+        arm, spline, Q0, None, via, arm.position(sol.sample(np.array([1.0]))[0][0]), 1e-4, functions
+    )
+    bounds = hand_newton._Bounds(spline, np.zeros((1, 1)), np.zeros((1, 1)))
+    V0 = bounds.values(C)  # the start's Bézier points: bounds 0.01 or 1 rad away on either side
+    bounds.lo = V0 - rng.choice([0.01, 1.0], size=V0.shape)
+    bounds.hi = V0 + rng.choice([0.01, 1.0], size=V0.shape)
+    pb.bounds = bounds
+    _, grad_C, Y = pb.gradient(C)
+    grad = (spline.E.T @ grad_C).ravel()
+    g, rows, _ = pb.evaluate_rows(C, s, jacobian=True)
+    ab = spline.band(pb.gauss_newton_blocks(Y))
+    factor = cholesky_banded(ab, lower=True)
+    P, n = spline.P, arm.n
+    found = hand_newton._qp_step(
+        pb, C, factor, rows, np.zeros((g.size, 0)), (np.zeros((P * n, 0)), np.zeros((0, 0))), grad
+    )
+    assert found is not None
+    d, _, _, _ = found
+    assert len(bounds.active) >= 3  # bounds bind
+    # the same QP, dense: H from its band, the bound rows b(C + d) = b(C) + M d
+    H = np.zeros((P * n, P * n))
+    for i in range(ab.shape[0]):
+        H[np.arange(i, P * n), np.arange(P * n - i)] = ab[i, : P * n - i]
+    H = H + np.tril(H, -1).T
+    A = np.vstack([r.A for r in rows])
+    movable = np.nonzero(bounds.movable)[0]
+    M = np.zeros((movable.size * n, P * n))
+    for row, (p, j) in enumerate((p, j) for p in movable for j in range(n)):
+        M[row, j::n] = bounds.coefficient_matrix[p]
+    lo, hi, V = (b[movable].ravel() for b in (bounds.lo, bounds.hi, V0))
+    dense = solve_qp(H, grad, np.vstack([M, -M]), np.r_[hi - V, V - lo], A, -g, solver="daqp")
+    assert dense is not None
+    np.testing.assert_allclose(d, dense, atol=1e-7 * max(1.0, float(np.max(np.abs(dense)))))
+    assert np.all(M @ d <= hi - V + 1e-12) and np.all(M @ d >= lo - V - 1e-12)

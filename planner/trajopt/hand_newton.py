@@ -252,7 +252,11 @@ class Spline:
         """Return the rows' Jacobian (r, P n) in the variables of a Jacobian (r, 4, n) in C[k : k + 4]."""
         r, n = window.shape[0], self.layout.n
         out = np.zeros((r, self.P * n))
-        for a, slot in enumerate(self.slots[k]):
+        slots = self.slots[k]
+        if slots[0] >= 0 and slots[3] == slots[0] + 3:  # 4 consecutive variable blocks (inner intervals)
+            out[:, slots[0] * n : (slots[0] + 4) * n] = window.reshape(r, 4 * n)
+            return out
+        for a, slot in enumerate(slots):
             if slot >= 0:
                 out[:, slot * n : slot * n + n] += window[:, a]
         return out
@@ -509,30 +513,37 @@ class _Bounds:
             used = slot >= 0
             np.add.at(self.coefficient_matrix, (np.nonzero(used)[0], slot[used]), self.coef[used, a])
         self._mask: tuple[tuple, np.ndarray] | None = None  # inactive()'s, by the active set
+        # the points in all control points (3N + 1, N + 3): b = points @ C
+        self.points = np.zeros((self.k.size, N + 3))
+        for a in range(4):
+            self.points[np.arange(self.k.size), self.k + a] = self.coef[:, a]
+        # rows()'s Jacobians, by (point, joint)
+        self._jacobians: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
     def values(self, C: np.ndarray) -> np.ndarray:
         """Return the Bézier points (3N + 1, n) of control points C (N + 3, n) (linear in C)."""
-        windows = np.stack([C[self.k + a] for a in range(4)], axis=1)
-        return np.einsum("ma,maj->mj", self.coef, windows)
+        return self.points @ C
 
     def rows(self, spline: Spline, C: np.ndarray) -> list[_Rows]:
-        """Return the active bounds' rows b_pj(C) − bound (one each), Jacobian from :data:`_BEZIER`."""
+        """Return the active bounds' rows b_pj(C) − bound (one each), Jacobian from :data:`_BEZIER`.
+
+        The Jacobians (constant: the points are linear in C) are kept by (point, joint).
+        """
+        if not self.active:
+            return []
         V = self.values(C)
         n = spline.layout.n
         out = []
         for p, j, side in self.active:
-            window = np.zeros((1, 4, n))
-            window[0, :, j] = self.coef[p]
+            if (p, j) not in self._jacobians:
+                window = np.zeros((1, 4, n))
+                window[0, :, j] = self.coef[p]
+                row = np.zeros((1, self.P * n))
+                row[0, j::n] = self.coefficient_matrix[p]
+                self._jacobians[p, j] = row, window
+            row, window = self._jacobians[p, j]
             bound = self.hi[p, j] if side > 0 else self.lo[p, j]
-            out.append(
-                _Rows(
-                    np.array([V[p, j] - bound]),
-                    spline.gather(window, int(self.k[p])),
-                    np.zeros(1),
-                    int(self.k[p]),
-                    window,
-                )
-            )
+            out.append(_Rows(np.array([V[p, j] - bound]), row, np.zeros(1), int(self.k[p]), window))
         return out
 
     def inactive(self) -> np.ndarray:
@@ -1140,7 +1151,9 @@ class _Kkt:
         with warnings.catch_warnings():  # an exact zero pivot: raised below
             warnings.simplefilter("ignore", LinAlgWarning)
             self.lu = lu_factor(K, check_finite=False)
-        if not np.all(np.isfinite(self.lu[0])) or np.any(np.diag(self.lu[0]) == 0.0):
+        pivots = np.abs(np.diag(self.lu[0]))
+        tiny = np.min(pivots, initial=1.0) <= 1e-14 * np.max(pivots, initial=1.0)
+        if not np.all(np.isfinite(self.lu[0])) or tiny:
             raise LinAlgError("the rows are linearly dependent")
 
     def step(self, r_c, r_s, r_g):
