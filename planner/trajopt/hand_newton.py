@@ -513,6 +513,8 @@ class _Bounds:
             used = slot >= 0
             np.add.at(self.coefficient_matrix, (np.nonzero(used)[0], slot[used]), self.coef[used, a])
         self._mask: tuple[tuple, np.ndarray] | None = None  # inactive()'s, by the active set
+        # inactive()'s columns, by (joint, held points)
+        self._held: dict[tuple[int, frozenset], np.ndarray] = {}
         # the points in all control points (3N + 1, N + 3): b = points @ C
         self.points = np.zeros((self.k.size, N + 3))
         for a in range(4):
@@ -553,24 +555,33 @@ class _Bounds:
         joint (e.g. P1, P2 of the last interval and the last knot, all q_end for a free end; or
         every point of a segment at rest on a limit): its row would make the system singular.
         Only a point whose coefficients lie on the active points' blocks can be one; the
-        mask is kept until the active set changes.
+        mask is kept until the active set changes, each joint's column by its held points
+        (a step's QP adds and releases bounds one at a time, on one joint).
         """
         key = tuple(self.active)
         if self._mask is not None and self._mask[0] == key:
             return self._mask[1]
         mask = np.broadcast_to(self.movable[:, None], self.lo.shape).copy()
         for j in {j for _, j, _ in self.active}:
-            held = [p for p, jj, _ in self.active if jj == j]
-            mask[held, j] = False
-            rows = self.coefficient_matrix[held]
-            support = np.any(rows != 0.0, axis=0)
-            inside = ~np.any(self.coefficient_matrix[:, ~support] != 0.0, axis=1)
-            rank = np.linalg.matrix_rank(rows)
-            for p in np.nonzero(mask[:, j] & inside)[0]:
-                if np.linalg.matrix_rank(np.vstack([rows, self.coefficient_matrix[p]])) == rank:
-                    mask[p, j] = False
+            held = frozenset(p for p, jj, _ in self.active if jj == j)
+            if (j, held) not in self._held:
+                self._held[j, held] = self._free_points(sorted(held))
+            mask[:, j] = self._held[j, held]
         self._mask = key, mask
         return mask
+
+    def _free_points(self, held: list[int]) -> np.ndarray:
+        """Return the mask (3N + 1,) of one joint's movable points neither ``held`` nor determined by them."""
+        column = self.movable.copy()
+        column[held] = False
+        rows = self.coefficient_matrix[held]
+        support = np.any(rows != 0.0, axis=0)
+        inside = ~np.any(self.coefficient_matrix[:, ~support] != 0.0, axis=1)
+        rank = np.linalg.matrix_rank(rows)
+        for p in np.nonzero(column & inside)[0]:
+            if np.linalg.matrix_rank(np.vstack([rows, self.coefficient_matrix[p]])) == rank:
+                column[p] = False
+        return column
 
     def beyond(self, C: np.ndarray, mask: np.ndarray) -> float:
         """Return the largest excess [rad] of the points of ``mask`` (3N + 1, n) of C over their bounds."""
@@ -777,7 +788,9 @@ class _Problem:
         return g_all, out, (H_cs, H_ss)
 
 
-def _factor(spline: Spline, blocks, rows: list[_Rows], rho: float) -> tuple[np.ndarray, float]:
+def _factor(
+    spline: Spline, blocks, rows: list[_Rows], rho: float, *, probe: bool = False
+) -> tuple[np.ndarray, float]:
     """Return (banded Cholesky factor, ρ) of H + ρ AᵀA, positive definite, or raise LinAlgError.
 
     H (the interval ``blocks``) when it is positive definite itself (ρ = 0); else with
@@ -786,18 +799,24 @@ def _factor(spline: Spline, blocks, rows: list[_Rows], rho: float) -> tuple[np.n
     same Newton step (A d = −g makes ρ AᵀA d = −ρ Aᵀg, moved into the multipliers, λ = λ' − ρ g),
     and positive definite for a large enough ρ wherever the Hessian is positive definite on
     the rows' null space (a strict minimum). Failing that, LinAlgError (the caller takes a
-    Gauss–Newton step).
+    Gauss–Newton step). With ``probe`` (the last step was one: H is likely indefinite on the
+    null space still) the largest ρ is tried first, and its failure raises at once: one
+    factorization instead of seven (10–23 such steps in the benchmark's hand-position cases
+    at w = 1e-4).
     """
     ab = spline.band(blocks)
-    if rho == 0.0:
-        with contextlib.suppress(LinAlgError):
-            return cholesky_banded(ab, lower=True, check_finite=False), 0.0
     penalty = np.zeros_like(blocks)
     for r in rows:
         penalty[r.k] += np.einsum("rai,rbj->aibj", r.window, r.window)
     ab_penalty = spline.band(penalty)
     scale = float(np.max(np.abs(ab[0])))
-    rho = rho or 1e-8 * scale / max(float(np.max(np.abs(ab_penalty[0]))), 1e-300)
+    smallest = 1e-8 * scale / max(float(np.max(np.abs(ab_penalty[0]))), 1e-300)
+    if probe:
+        cholesky_banded(ab + smallest * 100.0**5 * ab_penalty, lower=True, check_finite=False)
+    if rho == 0.0:
+        with contextlib.suppress(LinAlgError):
+            return cholesky_banded(ab, lower=True, check_finite=False), 0.0
+    rho = rho or smallest
     for _ in range(6):
         with contextlib.suppress(LinAlgError):
             return cholesky_banded(ab + rho * ab_penalty, lower=True, check_finite=False), rho
@@ -910,6 +929,8 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
     gauss_newton = 0  # Gauss–Newton steps taken
     hessian = None  # the last (factor, H_cs, H_ss) of the exact Hessian
     exact = True  # whether the last step's Hessian was the exact one
+    alpha_last = 1.0  # the last step's length (of its direction)
+    chord, chord_ok = False, True  # whether this step reuses the last Hessian; whether the next may
     for iteration in range(MAX_ITER + 1):
         f, grad_C, Y = pb.gradient(C)
         grad = (spline.E.T @ grad_C).ravel()
@@ -947,17 +968,26 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
             return None
         if pb.bounds is not None:  # the set the step's QP starts from: the bounds C is on
             pb.bounds.settle(C)
-        if last <= REUSE_STEP and hessian is not None:
+        if last <= REUSE_STEP and hessian is not None and chord_ok:
             # the last Hessian again (a chord step): after a full step this short it changed by
             # O(step), so the step still contracts the error by O(step); the rows are new
+            chord = True
             g, rows, _ = pb.evaluate_rows(C, s, jacobian=True, free=free)
             factor, H_cs, H_ss = hessian
+        elif not exact and alpha_last < 1.0:
+            # a Gauss–Newton step the line search shortened: still far from where the
+            # Lagrangian is convex on the rows, so Gauss–Newton again without trying the exact
+            # Hessian (its 49 interval Hessians, ~2 ms, and the factorizations): the same steps
+            # on the benchmark's hand-position cases at w = 1e-4 (seeds 0–5; one more on seed 3)
+            g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, free=free)
+            factor = cholesky_banded(spline.band(pb.gauss_newton_blocks(Y)), lower=True, check_finite=False)
+            rho, exact, hessian = 0.0, False, None
         else:
             blocks = pb.hessian_blocks(Y)
             g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, blocks=blocks, free=free)
             A, A_s = np.vstack([r.A for r in rows]), _time_columns(rows, free_idx, pb)
             try:
-                factor, rho = _factor(spline, blocks, rows, rho)
+                factor, rho = _factor(spline, blocks, rows, rho, probe=not exact)
                 exact = True
             except LinAlgError:  # not yet where the Lagrangian is convex on the rows: Gauss–Newton
                 try:
@@ -982,7 +1012,12 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
         if accepted is None:
             return None
         C, s, alpha = accepted
+        alpha_last = alpha
         step = max(float(np.max(np.abs(d_c))), float(np.max(np.abs(d_s), initial=0.0)))
+        # a chord step that shrank the step less than tenfold: the next takes a new Hessian (the
+        # benchmark's free-time case at w = 1e-4, seed 5: chord steps halving, past MAX_ITER)
+        chord_ok = not chord or step <= 0.1 * last
+        chord = False
         last = step if alpha == 1.0 and exact else np.inf
         gauss_newton += not exact
         if gauss_newton > MAX_GAUSS_NEWTON:  # far from a convex region: the whole NLP's interior point
@@ -991,7 +1026,7 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
 
 
 def _gauss_newton_factor(pb: _Problem, Y: np.ndarray, blocks: np.ndarray) -> np.ndarray:
-    """Return the banded Cholesky factor of (1 − μ) H + μ H_GN at pieces Y (N, 4, n), least μ of ¼ ½ ¾ 1.
+    """Return the banded Cholesky factor of (1 − μ) H + μ H_GN at pieces Y (N, 4, n): μ = ¾, else 1.
 
     H: the exact Hessian's interval ``blocks`` (indefinite here); the Gauss–Newton Hessian
     H_GN = Σ_k (interval k's h JᵀJ + 2wh on its jerks) (:meth:`_Problem.gauss_newton_blocks`),
@@ -999,14 +1034,15 @@ def _gauss_newton_factor(pb: _Problem, Y: np.ndarray, blocks: np.ndarray) -> np.
     points (the constrained Gauss–Newton step) and the residuals' (their curvature in the free
     times is kept: without it the times' steps overshoot, halved at every step in the
     benchmark's free-time case). The blend keeps what it can of the exact curvature
-    (ARMAR, 5 hand positions at w = 1e-4: 15 steps against 19 with μ = 1 always). Raises
-    LinAlgError where rounding leaves even H_GN indefinite (w ≈ 0).
+    (ARMAR, 5 hand positions at w = 1e-4: 15 steps against 19 with μ = 1 always; of the
+    blends ¼, ½, ¾ only ¾ was ever positive definite in the benchmark's hand-position cases,
+    seeds 0–2: 1–3 of 10–23 steps, so the others are not tried). Raises LinAlgError where
+    rounding leaves even H_GN indefinite (w ≈ 0).
     """
     gauss_newton = pb.gauss_newton_blocks(Y)
-    for mu in (0.25, 0.5, 0.75):
-        with contextlib.suppress(LinAlgError):
-            ab = pb.spline.band((1 - mu) * blocks + mu * gauss_newton)
-            return cholesky_banded(ab, lower=True, check_finite=False)
+    with contextlib.suppress(LinAlgError):
+        ab = pb.spline.band(0.25 * blocks + 0.75 * gauss_newton)
+        return cholesky_banded(ab, lower=True, check_finite=False)
     return cholesky_banded(pb.spline.band(gauss_newton), lower=True, check_finite=False)
 
 
@@ -1049,11 +1085,26 @@ def _qp_step(
         return (*kkt.step(grad, np.zeros(m_s), g_via), kkt)
     zero = np.zeros(n)
     D = np.zeros_like(C)  # the active-set iterate's step in the control points
+    # H⁻¹ of the via rows and the time blocks, and of each bound's row (by (point, joint)):
+    # the working set changes by one bound at a time, the factor not at all
+    solved = cho_solve_banded((factor, True), np.column_stack([A_via.T, H_cs]), check_finite=False)
+    X_via, X_s = solved[:, : A_via.shape[0]], solved[:, A_via.shape[0] :]
+    X_bound: dict[tuple[int, int], np.ndarray] = {}
     for _ in range(_QP_ITER):
         extra = bounds.rows(spline, C)
+        missing = [(p, j) for p, j, _ in bounds.active if (p, j) not in X_bound]
+        if missing:
+            rows = np.vstack(
+                [r.A for (p, j, _), r in zip(bounds.active, extra, strict=True) if (p, j) in missing]
+            )
+            for key, x in zip(
+                missing, cho_solve_banded((factor, True), rows.T, check_finite=False).T, strict=True
+            ):
+                X_bound[key] = x
         A = np.vstack([A_via, *(r.A for r in extra)])
         A_all_s = np.vstack([A_s, np.zeros((len(extra), m_s))])
-        kkt = _Kkt(factor, A, A_all_s, H_cs, H_ss)
+        X = np.column_stack([X_via, *(X_bound[p, j] for p, j, _ in bounds.active)])
+        kkt = _Kkt(factor, A, A_all_s, H_cs, H_ss, solved=(X, X_s))
         d_c, d_s, lam = kkt.step(grad, np.zeros(m_s), np.r_[g_via, [float(r.g[0]) for r in extra]])
         target = spline.control_points(d_c.reshape(spline.P, n), zero, zero)
         alpha, blocking = bounds.blocking(C + D, target - D)
@@ -1135,14 +1186,20 @@ class _Kkt:
 
     Solves  H d_c + H_cs d_s + Aᵀλ = −r_c,  H_sc d_c + H_ss d_s + A_sᵀλ = −r_s,
     A d_c + A_s d_s = −r_g  by eliminating d_c = −H⁻¹(r_c + H_cs d_s + Aᵀλ): the rest is a
-    small dense system in (d_s, λ), LU-factored once.
+    small dense system K in (d_s, λ), LU-factored once, equilibrated (D K D, D = diag of
+    1 / √(the rows' largest |K|): the free times' block is ~10¹³ times the rows' in the
+    benchmark's free-time case); a pivot of D K D below 10⁻¹⁴ of the largest counts as
+    dependent rows.
     """
 
-    def __init__(self, factor, A, A_s, H_cs, H_ss):
+    def __init__(self, factor, A, A_s, H_cs, H_ss, *, solved=None):
+        """``solved``: (H⁻¹Aᵀ, H⁻¹H_cs) where the caller has them, else solved here."""
         self.factor, self.A, self.H_cs = factor, A, H_cs
         self.m_s = A_s.shape[1]
-        solved = cho_solve_banded((factor, True), np.column_stack([A.T, H_cs]), check_finite=False)
-        self.X, self.Xs = solved[:, : A.shape[0]], solved[:, A.shape[0] :]
+        if solved is None:
+            both = cho_solve_banded((factor, True), np.column_stack([A.T, H_cs]), check_finite=False)
+            solved = both[:, : A.shape[0]], both[:, A.shape[0] :]
+        self.X, self.Xs = solved
         if self.m_s:
             K12 = A_s.T - H_cs.T @ self.X
             K = np.block([[H_ss - H_cs.T @ self.Xs, K12], [K12.T, -A @ self.X]])
@@ -1150,7 +1207,8 @@ class _Kkt:
             K = -A @ self.X
         with warnings.catch_warnings():  # an exact zero pivot: raised below
             warnings.simplefilter("ignore", LinAlgWarning)
-            self.lu = lu_factor(K, check_finite=False)
+            self.scale = 1.0 / np.sqrt(np.maximum(np.max(np.abs(K), axis=1, initial=0.0), 1e-300))
+            self.lu = lu_factor(self.scale[:, None] * K * self.scale, check_finite=False)
         pivots = np.abs(np.diag(self.lu[0]))
         tiny = np.min(pivots, initial=1.0) <= 1e-14 * np.max(pivots, initial=1.0)
         if not np.all(np.isfinite(self.lu[0])) or tiny:
@@ -1160,7 +1218,7 @@ class _Kkt:
         """Return (d_c, d_s, λ) for the right-hand sides (r_c, r_s, r_g)."""
         y = cho_solve_banded((self.factor, True), r_c, check_finite=False)
         top = -r_s + self.H_cs.T @ y if self.m_s else np.zeros(0)
-        sol = lu_solve(self.lu, np.r_[top, -r_g + self.A @ y])
+        sol = self.scale * lu_solve(self.lu, self.scale * np.r_[top, -r_g + self.A @ y])
         d_s, lam = sol[: self.m_s], sol[self.m_s :]
         d_c = -(y + self.Xs @ d_s + self.X @ lam)
         return d_c, d_s, lam

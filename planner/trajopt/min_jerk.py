@@ -635,7 +635,7 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
     """Solve the hand cost through the via points by Newton's method: (x, λ_x, record, f, s), or None.
 
     :func:`planner.trajopt.hand_newton.newton` from the normalized variables and times of
-    ``guess`` (the joint-cost optimum), free times as variables; at given times the joint
+    ``guess`` (the joint-cost optimum), free times as variables; the joint
     limits as an active set on the knots and Bézier points (:func:`_bezier_point_bounds`: the
     whole NLP's variable bounds and Bézier rows). None (the whole NLP then solves) when it does not
     converge, or when its motion leaves a bound the whole NLP imposes (a knot by more than
@@ -659,9 +659,7 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
         target=pb.target if kind == "position" else None,
         q_goal=end if kind == "q" else None,
         free=free,
-        # the joint limits as an active set at given times; with free times the run declines
-        # once it leaves them (an active set there reached a local optimum 2.5e-4 above the
-        # whole NLP's: iiwa7, w = 1e-4, tests/test_trajopt_hand_newton.py's weight family)
+        # the joint limits as an active set, at given and at free times
         bounds=_bezier_point_bounds(pb, end, bounds_),
     )
     if found is None:
