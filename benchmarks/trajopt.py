@@ -38,6 +38,11 @@ at the same times (path-energy cost), when ``pydrake`` imports. The first call o
 and of its CPU time (``time.thread_time``: less inflated by other processes on a shared
 machine).
 
+``--via --only TEXT --seeds S`` runs the Newton cases whose label contains TEXT over the via
+sets of seeds 0 … S − 1 (the same generator): per case how many seeds Newton answered, its CPU
+median, IPOPT's on the whole NLP (per seed, in the same run) and what a declined run added;
+then Drake's row on seed 0's hand positions.
+
 ``--first-call`` measures instead the first hand-cost ``min_jerk`` of a fresh process (the
 same ARMAR reach, 50 knots), each run a new Python process timed from inside (imports and
 arm apart), alternating: with the built NLP in the cache folder (deserialized), with a fresh
@@ -708,6 +713,74 @@ def bench_via(repeat: int, knots: int, only: str | None = None) -> list:
     return rows
 
 
+def _cpu_median(arm, kwargs: dict, repeat: int) -> tuple[float, dict]:
+    """Return (CPU median [s] of ``repeat`` calls after an untimed first, the last call's info)."""
+    min_jerk(arm, Q0, **kwargs)
+    cpu = []
+    for _ in range(repeat):
+        start = time.thread_time()
+        traj = min_jerk(arm, Q0, **kwargs)
+        cpu.append(time.thread_time() - start)
+    return _median(cpu), traj.info
+
+
+def bench_via_seeds(repeat: int, knots: int, seeds: int, only: str) -> tuple[list, list]:
+    """The --via cases whose label contains ``only`` over the via sets of seeds 0 … seeds − 1.
+
+    Per case and seed: the call's CPU median (Newton's path, declining to IPOPT where it
+    does) and IPOPT's on the whole NLP (the path before Newton's method), ``repeat`` calls
+    each after an untimed first. Returns (per-case summary rows, per-seed rows).
+    """
+    arm = pl.robots.armar7()
+    per_case: dict[str, list] = {}
+    detail = []
+    for seed in range(seeds):
+        cases, _, _ = _via_cases(arm, np.random.default_rng(seed), knots)
+        for label, kwargs, before in cases:
+            if only not in label or before != "newton":
+                continue
+            cpu, info = _cpu_median(arm, kwargs, repeat)
+            with _whole_nlp("newton"):
+                cpu_ipopt, info_ipopt = _cpu_median(arm, kwargs, repeat)
+            per_case.setdefault(label, []).append((seed, cpu, info, cpu_ipopt, info_ipopt))
+            kkt = info.get("kkt_residual")
+            detail.append(
+                (
+                    label,
+                    str(seed),
+                    f"{info['solver']}, {info.get('iterations')} it."
+                    + ("" if kkt is None else f", KKT {kkt:.1e}"),
+                    f"{1e3 * cpu:.1f}",
+                    f"{1e3 * cpu_ipopt:.1f}",
+                    f"{info_ipopt.get('iterations')} it., {info_ipopt.get('via_solves', 1)} solves",
+                    f"{info['cost']:.9g}",
+                    f"{(info['cost'] - info_ipopt['cost']) / info_ipopt['cost']:+.1e}",
+                )
+            )
+    rows = []
+    for label, runs in per_case.items():
+        newton = [cpu for _, cpu, info, _, _ in runs if info["solver"] == "newton"]
+        declined = [
+            (cpu - cpu_ipopt, cpu_ipopt) for _, cpu, info, cpu_ipopt, _ in runs if info["solver"] != "newton"
+        ]
+        met = sum(cpu <= 0.1 for cpu in newton)
+        overhead = (
+            ", declined: " + ", ".join(f"+{1e3 * d:.0f} ms on IPOPT's {1e3 * c:.0f}" for d, c in declined)
+            if declined
+            else ""
+        )
+        rows.append(
+            (
+                label,
+                f"{len(newton)} / {len(runs)}",
+                f"{1e3 * _median(newton):.1f}" if newton else "—",
+                f"{1e3 * _median([r[3] for r in runs]):.1f}",
+                f"Newton ≤ 100 ms on {met} of {len(runs)} seeds{overhead}",
+            )
+        )
+    return rows, detail
+
+
 def _derivative_free(arm, given: dict, free: dict) -> tuple:
     """Nelder–Mead over the 5 configurations' times (each value a given-time QP) against the search.
 
@@ -828,7 +901,34 @@ def main(argv=None) -> None:
     parser.add_argument("--via", action="store_true", help="the via-point benchmark only")
     parser.add_argument("--only", help="with --via: only the cases whose label contains this text")
     parser.add_argument("--before", help="with --first-call: a checkout of planner before the NLP cache")
+    parser.add_argument(
+        "--seeds",
+        type=int,
+        help="with --via --only TEXT: the Newton cases over the via sets of seeds 0 … SEEDS − 1",
+    )
     args = parser.parse_args(argv)
+    if args.via and args.seeds:
+        load = os.getloadavg()[0]
+        rows, detail = bench_via_seeds(args.repeat, args.knots, args.seeds, args.only or "")
+        print(
+            "| case (5 via points, 50 knots) | Newton answered | Newton CPU median [ms] "
+            "| IPOPT CPU median [ms] | notes |"
+        )
+        print("|---|---:|---:|---:|---|")
+        for row in rows:
+            print("| " + " | ".join(row) + " |")
+        print("\n| case | seed | path | CPU [ms] | IPOPT CPU [ms] | IPOPT | cost | cost vs IPOPT |")
+        print("|---|---:|---|---:|---:|---|---:|---:|")
+        for row in detail:
+            print("| " + " | ".join(row) + " |")
+        arm = pl.robots.armar7()
+        _, positions, times = _via_cases(arm, np.random.default_rng(0), args.knots)
+        print("\n| what | solver time [ms] | call [ms] | CPU [ms] | notes |\n|---|---:|---:|---:|---|")
+        for row in bench_drake_via(arm, positions, times, args.repeat):
+            print("| " + " | ".join(row) + " |")
+        end = os.getloadavg()[0]
+        print(f"\nload average {load:.1f} at the start, {end:.1f} at the end; {os.cpu_count()} cores")
+        return
     if args.first_call:
         load = os.getloadavg()[0]
         rows = bench_first_call(args.repeat, args.before)
