@@ -47,12 +47,14 @@ Joint limits enter as an active set (``bounds``, :class:`_Bounds`): the whole NL
 knots and, with its Bézier rows, the inner Bézier points P1, P2 of every interval's cubic
 (linear in the control points: (4c_{k+1} + 2c_{k+2}) / 6, (2c_{k+1} + 4c_{k+2}) / 6), so
 within them the cubic is within the limits. The active ones are equality rows beside the via
-rows (a few rows each in the Schur complement): a step that would cross an inactive bound is
-cut at the first crossing and the bound joins the set; near a stationary point of the set
-(a full step below :data:`REUSE_STEP`, or at the end) the bound whose multiplier has the
-wrong sign (λ of an upper bound ≥ 0, of a lower one ≤ 0 with ∇f + Aᵀλ = 0) leaves it. An
-answer is a KKT point of the whole NLP with those bounds: every bound held, the active ones'
-multipliers of the right sign, stationarity to :data:`KKT_TOL` with their rows in it.
+rows (a few rows each in the Schur complement): each step solves the QP of its model over
+the bounds (:func:`_qp_step`: a primal active set, every bound the step would cross added at
+its crossing, one whose multiplier has the wrong sign — λ of an upper bound ≥ 0, of a lower
+one ≤ 0 with ∇f + Aᵀλ = 0 — released), at given and at free times. An answer is a KKT point
+of the whole NLP with those bounds: every bound held, the active ones' multipliers of the
+right sign, stationarity to :data:`KKT_TOL` with their rows in it. The hand cost is not
+convex: from the joint-cost optimum the run may end at another local optimum than IPOPT's
+(above it by 1e-4 … 2e-3 relative in 4 of the cases tested, below it in others).
 Rate bounds are not rows: :func:`planner.trajopt.min_jerk` accepts the answer only where
 the motion stays strictly within them, and solves the whole NLP otherwise.
 """
