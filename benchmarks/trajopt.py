@@ -765,7 +765,7 @@ def bench_via_seeds(repeat: int, knots: int, seeds: int, only: str) -> tuple[lis
         ]
         met = sum(cpu <= 0.1 for cpu in newton)
         overhead = (
-            ", declined: " + ", ".join(f"+{1e3 * d:.0f} ms on IPOPT's {1e3 * c:.0f}" for d, c in declined)
+            ", declined: " + ", ".join(f"{1e3 * d:+.0f} ms on IPOPT's {1e3 * c:.0f}" for d, c in declined)
             if declined
             else ""
         )
