@@ -596,14 +596,21 @@ class _Bounds:
 
         (A projection's nonlinear corrections may carry a point over; a point the active ones
         determine, e.g. on a segment at rest on a limit, stays on it to rounding and is left out.)
+        One at a time, the farthest first, each added bound taking the points it determines out
+        of the mask: a P2, knot, P1 triple of one joint all carried over at once used to enter
+        together, and the knot = (P2 + P1) / 2 made the rows dependent (the benchmark's
+        hand-position cases at w = 1e-4: given seed 4, free seeds 2 and 4 declined so).
         """
-        V, mask = self.values(C), self.inactive()
+        V = self.values(C)
+        excess = np.maximum(V - self.hi, self.lo - V)
         added = False
-        for side, beyond in ((1, V > self.hi + _BEYOND), (-1, V < self.lo - _BEYOND)):
-            for p, j in zip(*np.nonzero(beyond & mask), strict=True):
-                self.active.append((int(p), int(j), side))
-                added = True
-        return added
+        while True:
+            candidates = np.where(self.inactive(), excess, -np.inf)
+            p, j = np.unravel_index(int(np.argmax(candidates)), candidates.shape)
+            if candidates[p, j] <= _BEYOND:
+                return added
+            self.active.append((int(p), int(j), 1 if V[p, j] > self.hi[p, j] else -1))
+            added = True
 
     def settle(self, C: np.ndarray) -> None:
         """Keep the active bounds C is on (within :data:`_ON`), and add the points beyond theirs.
