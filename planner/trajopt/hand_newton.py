@@ -54,7 +54,7 @@ one ≤ 0 with ∇f + Aᵀλ = 0 — released), at given and at free times. An a
 of the whole NLP with those bounds: every bound held, the active ones' multipliers of the
 right sign, stationarity to :data:`KKT_TOL` with their rows in it. The hand cost is not
 convex: from the joint-cost optimum the run may end at another local optimum than IPOPT's
-(above it by 1e-4 … 2e-3 relative in 4 of the cases tested, below it in others).
+(above it by 1e-4 … 2e-3 relative in 6 of the cases tested, below it in others).
 Rate bounds are not rows: :func:`planner.trajopt.min_jerk` accepts the answer only where
 the motion stays strictly within them, and solves the whole NLP otherwise.
 """
