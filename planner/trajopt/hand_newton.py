@@ -47,12 +47,14 @@ Joint limits enter as an active set (``bounds``, :class:`_Bounds`): the whole NL
 knots and, with its Bézier rows, the inner Bézier points P1, P2 of every interval's cubic
 (linear in the control points: (4c_{k+1} + 2c_{k+2}) / 6, (2c_{k+1} + 4c_{k+2}) / 6), so
 within them the cubic is within the limits. The active ones are equality rows beside the via
-rows (a few rows each in the Schur complement): a step that would cross an inactive bound is
-cut at the first crossing and the bound joins the set; near a stationary point of the set
-(a full step below :data:`REUSE_STEP`, or at the end) the bound whose multiplier has the
-wrong sign (λ of an upper bound ≥ 0, of a lower one ≤ 0 with ∇f + Aᵀλ = 0) leaves it. An
-answer is a KKT point of the whole NLP with those bounds: every bound held, the active ones'
-multipliers of the right sign, stationarity to :data:`KKT_TOL` with their rows in it.
+rows (a few rows each in the Schur complement): each step solves the QP of its model over
+the bounds (:func:`_qp_step`: a primal active set, every bound the step would cross added at
+its crossing, one whose multiplier has the wrong sign — λ of an upper bound ≥ 0, of a lower
+one ≤ 0 with ∇f + Aᵀλ = 0 — released), at given and at free times. An answer is a KKT point
+of the whole NLP with those bounds: every bound held, the active ones' multipliers of the
+right sign, stationarity to :data:`KKT_TOL` with their rows in it. The hand cost is not
+convex: from the joint-cost optimum the run may end at another local optimum than IPOPT's
+(above it by 1e-4 … 2e-3 relative in 6 of the cases tested, below it in others).
 Rate bounds are not rows: :func:`planner.trajopt.min_jerk` accepts the answer only where
 the motion stays strictly within them, and solves the whole NLP otherwise.
 """
@@ -112,16 +114,14 @@ MAX_GAUSS_NEWTON = 30
 MIN_WEIGHT = 1e-4
 #: Newton corrections of the rows that bring a trial point back onto them (else its step is
 #: halved), and the residual [m, rad] they bring it to.
-_PROJECTIONS = 6
-#: A step cut shorter than this fraction at a bound is not taken: the bound joins the active
-#: set at once and the step is solved again with it.
-_MIN_CUT = 1e-6
+_PROJECTIONS = 12
+#: [rad] An active bound's point within this of it stays active for the next step's QP.
+_ON = 1e-9
+#: Iterations of a step's QP (bounds added and released) before the run is declined.
+_QP_ITER = 1000
 #: [rad] How far beyond its bound an inactive Bézier point may be carried by rounding before
 #: it joins the active set (the answer is held to its bounds to :data:`ROW_TOL`).
 _BEYOND = 1e-13
-#: [rad] How far a step cut at a bound may carry the points over their bounds (they join
-#: the active set); farther, the step is halved.
-_CARRY = 1e-6
 #: A point whose change along a step is below this fraction of the step is not moving (rounding).
 _MOVES = 1e-9
 _PROJECTED = 1e-12
@@ -254,7 +254,11 @@ class Spline:
         """Return the rows' Jacobian (r, P n) in the variables of a Jacobian (r, 4, n) in C[k : k + 4]."""
         r, n = window.shape[0], self.layout.n
         out = np.zeros((r, self.P * n))
-        for a, slot in enumerate(self.slots[k]):
+        slots = self.slots[k]
+        if slots[0] >= 0 and slots[3] == slots[0] + 3:  # 4 consecutive variable blocks (inner intervals)
+            out[:, slots[0] * n : (slots[0] + 4) * n] = window.reshape(r, 4 * n)
+            return out
+        for a, slot in enumerate(slots):
             if slot >= 0:
                 out[:, slot * n : slot * n + n] += window[:, a]
         return out
@@ -301,63 +305,98 @@ def _residual_jacobian(arm):
     return ca.Function("residual_jacobian", [y, h], [ca.densify(ca.jacobian(ca.vertcat(*nodes), y))])
 
 
-def _library_key(arm) -> str:
-    """Return the cache key of an arm's compiled interval functions.
+def _library_key(arm, label: str) -> str:
+    """Return the cache key of an arm's compiled functions ``label`` ("interval" or "residual").
 
-    From the arm, CasADi's version, the sources that build them and their compiler flags.
+    From the arm, CasADi's version, the sources that build them and their compiler flags
+    (the residual Jacobian's: also this module, which writes it).
     """
     import casadi as ca
 
     from planner.trajopt import nlp
 
+    sources = (
+        nlp._SOURCES[:1] + nlp._SOURCES[2:] + ((os.path.abspath(__file__),) if label == "residual" else ())
+    )
     record = {
         "arm": nlp._arm_record(arm)[:4],
         "casadi": ca.__version__,  # type: ignore[attr-defined]  # casadi.pyi omits __version__
-        "sources": [file_digest(path) for path in nlp._SOURCES[:1] + nlp._SOURCES[2:]],
+        "sources": [file_digest(path) for path in sources],
         "cflags": nlp._CFLAGS,
     }
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:32]
 
 
-def _interval_library(arm):
-    """Return (interval_cost, jac_interval_cost, interval_hess) of ``arm``, compiled, or None.
+def _recorded_library(arm, label: str, build):
+    """Return the path of an arm's compiled library ``label``, from its record or ``build()``, or None.
 
-    The library :func:`planner.trajopt.nlp._compiled` builds (and caches) from
-    :func:`planner.trajopt.nlp._interval_functions`; its path is kept in the cache folder
-    under :func:`_library_key`, so a later process loads it without generating its C again
-    (~1.4 s for ARMAR). None when compiling is disabled or fails (the caller declines).
+    The path is kept in the cache folder under :func:`_library_key`, so a later process loads
+    the library without generating its C again (~1.4 s for ARMAR's interval functions).
+    ``build``: () → the library's path (compiled by :func:`planner.trajopt.nlp._compiled`),
+    or None where compiling fails. None when compiling is disabled.
     """
-    import casadi as ca
-
-    from planner.trajopt import nlp
-
     if not compile_enabled():
         return None
     folder = cache_dir()
     usable = cache_problem(folder) is None
-    record = os.path.join(folder, f"hand-library-{_library_key(arm)}.json")
-    library = None
+    record = os.path.join(folder, f"hand-library-{_library_key(arm, label)}.json")
     raw = read_checked(record) if usable else None
     if raw is not None:
         with contextlib.suppress(ValueError, KeyError, TypeError):
             path, digest = json.loads(raw)["library"]
             from planner._native import trusted_library
 
-            library = path if trusted_library(path, digest) else None
-    if library is None:
+            if trusted_library(path, digest):
+                return path
+    library = build()
+    if library is not None and usable:
+        with contextlib.suppress(OSError):
+            store_checked(record, json.dumps({"library": [library, file_digest(library)]}).encode())
+    return library
+
+
+def _interval_library(arm):
+    """Return (interval_cost, jac_interval_cost, interval_hess) of ``arm``, compiled, or None.
+
+    The library :func:`planner.trajopt.nlp._compiled` builds (and caches) from
+    :func:`planner.trajopt.nlp._interval_functions` (:func:`_recorded_library`). None when
+    compiling is disabled or fails (the caller declines).
+    """
+    import casadi as ca
+
+    from planner.trajopt import nlp
+
+    def build():
         if arm not in nlp._COMPILED:
             functions = nlp._interval_functions(arm)
             tag = re.sub(r"[^A-Za-z0-9]+", "_", f"hand_jerk_{arm.name}_{arm.n}")  # as HandNLP's
             nlp._COMPILED[arm] = nlp._compiled(list(functions), tag, differentiated=[functions[0]])
         compiled = nlp._COMPILED[arm]
-        if compiled is None:
-            return None
-        library = compiled[1]
-        if usable:
-            with contextlib.suppress(OSError):
-                store_checked(record, json.dumps({"library": [library, file_digest(library)]}).encode())
+        return None if compiled is None else compiled[1]
+
+    library = _recorded_library(arm, "interval", build)
+    if library is None:
+        return None
     cost = ca.external("interval_cost", library)
     return cost, cost.jacobian(), ca.external("interval_hess", library)
+
+
+def _residual_library(arm):
+    """Return :func:`_residual_jacobian` of ``arm`` compiled (a CasADi external), or None.
+
+    (The SX virtual machine took ~3.5 ms per call mapped over ARMAR's 49 intervals.)
+    """
+    import casadi as ca
+
+    from planner.trajopt import nlp
+
+    def build():
+        tag = re.sub(r"[^A-Za-z0-9]+", "_", f"hand_residual_{arm.name}_{arm.n}")
+        compiled = nlp._compiled([_residual_jacobian(arm)], tag)
+        return None if compiled is None else compiled[1]
+
+    library = _recorded_library(arm, "residual", build)
+    return None if library is None else ca.external("residual_jacobian", library)
 
 
 def _functions(arm, N: int) -> dict | None:
@@ -365,7 +404,7 @@ def _functions(arm, N: int) -> dict | None:
 
     {"point", "point_jacobian": :func:`_hand_point`, "maps": the interval cost, its
     gradient and Hessian mapped over N intervals, "residual_jacobian": :func:`_residual_jacobian`
-    mapped over them (CasADi's virtual machine)}.
+    mapped over them (compiled, :func:`_residual_library`; else CasADi's virtual machine)}.
     """
     from planner.trajopt import nlp
 
@@ -376,7 +415,10 @@ def _functions(arm, N: int) -> dict | None:
     if per_arm["library"] is None:
         return None
     if N not in per_arm:
-        residual = per_arm.setdefault("residual_jacobian", _residual_jacobian(arm))
+        if "residual_jacobian" not in per_arm:
+            compiled = _residual_library(arm)
+            per_arm["residual_jacobian"] = _residual_jacobian(arm) if compiled is None else compiled
+        residual = per_arm["residual_jacobian"]
         per_arm[N] = [nlp._mapped(fn, N) for fn in per_arm["library"]], nlp._mapped(residual, N)
     maps, residual_map = per_arm[N]
     return {
@@ -466,38 +508,46 @@ class _Bounds:
         if spline.end_free:  # the last interval's P1 = P2 = q_N = q_end, the same bounds: the knot's row
             self.movable[3 * N - 2 : 3 * N] = False
         self.active: list[tuple[int, int, int]] = []
+        # every point's coefficients (3N + 1, P) on the variable blocks (the same for every joint)
+        self.coefficient_matrix = np.zeros((self.k.size, self.P))
+        for a in range(4):
+            slot = self.slots[self.k, a]
+            used = slot >= 0
+            np.add.at(self.coefficient_matrix, (np.nonzero(used)[0], slot[used]), self.coef[used, a])
+        self._mask: tuple[tuple, np.ndarray] | None = None  # inactive()'s, by the active set
+        # inactive()'s columns, by (joint, held points)
+        self._held: dict[tuple[int, frozenset], np.ndarray] = {}
+        # the points in all control points (3N + 1, N + 3): b = points @ C
+        self.points = np.zeros((self.k.size, N + 3))
+        for a in range(4):
+            self.points[np.arange(self.k.size), self.k + a] = self.coef[:, a]
+        # rows()'s Jacobians, by (point, joint)
+        self._jacobians: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
     def values(self, C: np.ndarray) -> np.ndarray:
         """Return the Bézier points (3N + 1, n) of control points C (N + 3, n) (linear in C)."""
-        windows = np.stack([C[self.k + a] for a in range(4)], axis=1)
-        return np.einsum("ma,maj->mj", self.coef, windows)
+        return self.points @ C
 
     def rows(self, spline: Spline, C: np.ndarray) -> list[_Rows]:
-        """Return the active bounds' rows b_pj(C) − bound (one each), Jacobian from :data:`_BEZIER`."""
+        """Return the active bounds' rows b_pj(C) − bound (one each), Jacobian from :data:`_BEZIER`.
+
+        The Jacobians (constant: the points are linear in C) are kept by (point, joint).
+        """
+        if not self.active:
+            return []
         V = self.values(C)
         n = spline.layout.n
         out = []
         for p, j, side in self.active:
-            window = np.zeros((1, 4, n))
-            window[0, :, j] = self.coef[p]
+            if (p, j) not in self._jacobians:
+                window = np.zeros((1, 4, n))
+                window[0, :, j] = self.coef[p]
+                row = np.zeros((1, self.P * n))
+                row[0, j::n] = self.coefficient_matrix[p]
+                self._jacobians[p, j] = row, window
+            row, window = self._jacobians[p, j]
             bound = self.hi[p, j] if side > 0 else self.lo[p, j]
-            out.append(
-                _Rows(
-                    np.array([V[p, j] - bound]),
-                    spline.gather(window, int(self.k[p])),
-                    np.zeros(1),
-                    int(self.k[p]),
-                    window,
-                )
-            )
-        return out
-
-    def coefficients(self, p: int) -> np.ndarray:
-        """Return point p's coefficients (P,) on the variable blocks (the same for every joint)."""
-        out = np.zeros(self.P)
-        for a, slot in enumerate(self.slots[self.k[p]]):
-            if slot >= 0:
-                out[slot] += self.coef[p, a]
+            out.append(_Rows(np.array([V[p, j] - bound]), row, np.zeros(1), int(self.k[p]), window))
         return out
 
     def inactive(self) -> np.ndarray:
@@ -506,19 +556,34 @@ class _Bounds:
         Determined: a point whose coefficients are a combination of the active points' of its
         joint (e.g. P1, P2 of the last interval and the last knot, all q_end for a free end; or
         every point of a segment at rest on a limit): its row would make the system singular.
+        Only a point whose coefficients lie on the active points' blocks can be one; the
+        mask is kept until the active set changes, each joint's column by its held points
+        (a step's QP adds and releases bounds one at a time, on one joint).
         """
+        key = tuple(self.active)
+        if self._mask is not None and self._mask[0] == key:
+            return self._mask[1]
         mask = np.broadcast_to(self.movable[:, None], self.lo.shape).copy()
         for j in {j for _, j, _ in self.active}:
-            held = [p for p, jj, _ in self.active if jj == j]
-            mask[held, j] = False
-            rows = np.array([self.coefficients(p) for p in held])
-            support = np.any(rows != 0.0, axis=0)
-            rank = np.linalg.matrix_rank(rows)
-            for p in np.nonzero(mask[:, j])[0]:
-                c = self.coefficients(int(p))
-                if not np.any(c[~support]) and np.linalg.matrix_rank(np.vstack([rows, c])) == rank:
-                    mask[p, j] = False
+            held = frozenset(p for p, jj, _ in self.active if jj == j)
+            if (j, held) not in self._held:
+                self._held[j, held] = self._free_points(sorted(held))
+            mask[:, j] = self._held[j, held]
+        self._mask = key, mask
         return mask
+
+    def _free_points(self, held: list[int]) -> np.ndarray:
+        """Return the mask (3N + 1,) of one joint's movable points neither ``held`` nor determined by them."""
+        column = self.movable.copy()
+        column[held] = False
+        rows = self.coefficient_matrix[held]
+        support = np.any(rows != 0.0, axis=0)
+        inside = ~np.any(self.coefficient_matrix[:, ~support] != 0.0, axis=1)
+        rank = np.linalg.matrix_rank(rows)
+        for p in np.nonzero(column & inside)[0]:
+            if np.linalg.matrix_rank(np.vstack([rows, self.coefficient_matrix[p]])) == rank:
+                column[p] = False
+        return column
 
     def beyond(self, C: np.ndarray, mask: np.ndarray) -> float:
         """Return the largest excess [rad] of the points of ``mask`` (3N + 1, n) of C over their bounds."""
@@ -531,14 +596,35 @@ class _Bounds:
 
         (A projection's nonlinear corrections may carry a point over; a point the active ones
         determine, e.g. on a segment at rest on a limit, stays on it to rounding and is left out.)
+        One at a time, the farthest first, each added bound taking the points it determines out
+        of the mask: a P2, knot, P1 triple of one joint all carried over at once used to enter
+        together, and the knot = (P2 + P1) / 2 made the rows dependent (the benchmark's
+        hand-position cases at w = 1e-4: given seed 4, free seeds 2 and 4 declined so).
         """
-        V, mask = self.values(C), self.inactive()
+        V = self.values(C)
+        excess = np.maximum(V - self.hi, self.lo - V)
         added = False
-        for side, beyond in ((1, V > self.hi + _BEYOND), (-1, V < self.lo - _BEYOND)):
-            for p, j in zip(*np.nonzero(beyond & mask), strict=True):
-                self.active.append((int(p), int(j), side))
-                added = True
-        return added
+        while True:
+            candidates = np.where(self.inactive(), excess, -np.inf)
+            p, j = np.unravel_index(int(np.argmax(candidates)), candidates.shape)
+            if candidates[p, j] <= _BEYOND:
+                return added
+            self.active.append((int(p), int(j), 1 if V[p, j] > self.hi[p, j] else -1))
+            added = True
+
+    def settle(self, C: np.ndarray) -> None:
+        """Keep the active bounds C is on (within :data:`_ON`), and add the points beyond theirs.
+
+        A step the line search shortened leaves the bounds its QP added off them: inactive
+        again (the next QP adds them back where they bind).
+        """
+        V = self.values(C)
+        self.active = [
+            (p, j, side)
+            for p, j, side in self.active
+            if abs(V[p, j] - (self.hi[p, j] if side > 0 else self.lo[p, j])) <= _ON
+        ]
+        self.activate_beyond(C)
 
     def blocking(self, C: np.ndarray, D: np.ndarray) -> tuple[float, tuple[int, int, int] | None]:
         """Return (α, bound): the first crossing α ∈ (0, 1) of an inactive bound along C + αD, or (1, None).
@@ -711,7 +797,9 @@ class _Problem:
         return g_all, out, (H_cs, H_ss)
 
 
-def _factor(spline: Spline, blocks, rows: list[_Rows], rho: float) -> tuple[np.ndarray, float]:
+def _factor(
+    spline: Spline, blocks, rows: list[_Rows], rho: float, *, probe: bool = False
+) -> tuple[np.ndarray, float]:
     """Return (banded Cholesky factor, ρ) of H + ρ AᵀA, positive definite, or raise LinAlgError.
 
     H (the interval ``blocks``) when it is positive definite itself (ρ = 0); else with
@@ -720,18 +808,24 @@ def _factor(spline: Spline, blocks, rows: list[_Rows], rho: float) -> tuple[np.n
     same Newton step (A d = −g makes ρ AᵀA d = −ρ Aᵀg, moved into the multipliers, λ = λ' − ρ g),
     and positive definite for a large enough ρ wherever the Hessian is positive definite on
     the rows' null space (a strict minimum). Failing that, LinAlgError (the caller takes a
-    Gauss–Newton step).
+    Gauss–Newton step). With ``probe`` (the last step was one: H is likely indefinite on the
+    null space still) the largest ρ is tried first, and its failure raises at once: one
+    factorization instead of seven (10–23 such steps in the benchmark's hand-position cases
+    at w = 1e-4).
     """
     ab = spline.band(blocks)
-    if rho == 0.0:
-        with contextlib.suppress(LinAlgError):
-            return cholesky_banded(ab, lower=True, check_finite=False), 0.0
     penalty = np.zeros_like(blocks)
     for r in rows:
         penalty[r.k] += np.einsum("rai,rbj->aibj", r.window, r.window)
     ab_penalty = spline.band(penalty)
     scale = float(np.max(np.abs(ab[0])))
-    rho = rho or 1e-8 * scale / max(float(np.max(np.abs(ab_penalty[0]))), 1e-300)
+    smallest = 1e-8 * scale / max(float(np.max(np.abs(ab_penalty[0]))), 1e-300)
+    if probe:
+        cholesky_banded(ab + smallest * 100.0**5 * ab_penalty, lower=True, check_finite=False)
+    if rho == 0.0:
+        with contextlib.suppress(LinAlgError):
+            return cholesky_banded(ab, lower=True, check_finite=False), 0.0
+    rho = rho or smallest
     for _ in range(6):
         with contextlib.suppress(LinAlgError):
             return cholesky_banded(ab + rho * ab_penalty, lower=True, check_finite=False), rho
@@ -751,7 +845,6 @@ def newton(
     target: np.ndarray | None = None,
     q_goal: np.ndarray | None = None,
     free: np.ndarray | None = None,
-    limits: tuple[np.ndarray, np.ndarray] | None = None,
     bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict | None:
     """Solve the hand cost through ``vias`` by Newton's method on the KKT system (module docstring).
@@ -776,11 +869,6 @@ def newton(
         The hand position at the end, or the end configuration (exactly one).
     free : array of bool (m,), optional
         Which via times are variables.
-    limits : (array (n,), array (n,)), optional
-        Joint limits [rad] the caller will hold the answer to: the run is declined once a
-        full exact Newton step of size d leaves a knot beyond them by more than d (the
-        answer, ~d² from there at quadratic convergence, would leave them too). Not with
-        ``bounds``.
     bounds : (array (3N + 1, n), array (3N + 1, n)), optional
         The whole NLP's bounds lo ≤ b ≤ hi [rad] on the Bézier points b of the motion
         (:class:`_Bounds`: per interval its knot, P1, P2; then the last knot), held as an
@@ -801,7 +889,34 @@ def newton(
         does not converge within :data:`MAX_ITER` steps,
         it takes more than :data:`MAX_GAUSS_NEWTON` Gauss–Newton steps, a free time
         leaves its gaps, or the compiled derivatives are unavailable.
+
+    Notes
+    -----
+    The run's dense algebra (Schur complements of ~20–60 rows, 329 columns at 50 knots) is
+    too small for BLAS threads: it runs with one (:func:`_one_blas_thread`; with two on the
+    2-core benchmark machine under load, its CPU time was ~4× larger, the waiting thread
+    spinning).
     """
+    with _one_blas_thread():
+        return _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
+
+
+_BLAS: list = []  # threadpoolctl's controller, made at the first use (it lists the loaded libraries)
+
+
+@contextlib.contextmanager
+def _one_blas_thread():
+    """Limit the BLAS libraries of the process to one thread within the block (threadpoolctl)."""
+    if not _BLAS:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS.append(ThreadpoolController())
+    with _BLAS[0].limit(limits=1, user_api="blas"):
+        yield
+
+
+def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds) -> dict | None:
+    """:func:`newton`'s run (its arguments in order)."""
     start = time.perf_counter()
     functions = _functions(arm, layout.intervals)
     if functions is None:
@@ -818,12 +933,13 @@ def newton(
         pb.bounds = _Bounds(spline, *bounds)
         if pb.bounds.activate_beyond(C):  # the start must be within them
             return None
-        limits = None
     lam: np.ndarray | None = None
     rho, last = 0.0, np.inf  # last: the size of the last step when it was a full Newton step
     gauss_newton = 0  # Gauss–Newton steps taken
     hessian = None  # the last (factor, H_cs, H_ss) of the exact Hessian
     exact = True  # whether the last step's Hessian was the exact one
+    alpha_last = 1.0  # the last step's length (of its direction)
+    chord, chord_ok = False, True  # whether this step reuses the last Hessian; whether the next may
     for iteration in range(MAX_ITER + 1):
         f, grad_C, Y = pb.gradient(C)
         grad = (spline.E.T @ grad_C).ravel()
@@ -859,83 +975,84 @@ def newton(
                 }
         if iteration == MAX_ITER:
             return None
-        if pb.bounds is not None and pb.bounds.activate_beyond(C):  # a projection's rounding
-            hessian = None
-        if last <= REUSE_STEP and hessian is not None:
+        if pb.bounds is not None:  # the set the step's QP starts from: the bounds C is on
+            pb.bounds.settle(C)
+        if last <= REUSE_STEP and hessian is not None and chord_ok:
             # the last Hessian again (a chord step): after a full step this short it changed by
             # O(step), so the step still contracts the error by O(step); the rows are new
+            chord = True
             g, rows, _ = pb.evaluate_rows(C, s, jacobian=True, free=free)
             factor, H_cs, H_ss = hessian
+        elif not exact and alpha_last < 1.0:
+            # a Gauss–Newton step the line search shortened: still far from where the
+            # Lagrangian is convex on the rows, so Gauss–Newton again without trying the exact
+            # Hessian (its 49 interval Hessians, ~2 ms, and the factorizations): the same steps
+            # on the benchmark's hand-position cases at w = 1e-4 (seeds 0–5; one more on seed 3)
+            g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, free=free)
+            factor = cholesky_banded(spline.band(pb.gauss_newton_blocks(Y)), lower=True, check_finite=False)
+            rho, exact, hessian = 0.0, False, None
         else:
             blocks = pb.hessian_blocks(Y)
             g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, blocks=blocks, free=free)
             A, A_s = np.vstack([r.A for r in rows]), _time_columns(rows, free_idx, pb)
             try:
-                factor, rho = _factor(spline, blocks, rows, rho)
+                factor, rho = _factor(spline, blocks, rows, rho, probe=not exact)
                 exact = True
             except LinAlgError:  # not yet where the Lagrangian is convex on the rows: Gauss–Newton
                 try:
-                    factor, rho, exact = _gauss_newton_factor(pb, Y), 0.0, False
+                    factor, rho, exact = _gauss_newton_factor(pb, Y, blocks), 0.0, False
                 except LinAlgError:
                     return None
             if rho > 0:  # the penalty ρ‖g‖²/2 on the time rows too
                 H_cs, H_ss = H_cs + rho * A.T @ A_s, H_ss + rho * A_s.T @ A_s
             hessian = (factor, H_cs, H_ss) if exact else None
-        A, A_s = np.vstack([r.A for r in rows]), _time_columns(rows, free_idx, pb)
+        via = len(pb.rows)  # the via rows' groups (the active bounds' after them)
         try:
-            kkt = _Kkt(factor, A, A_s, H_cs, H_ss)
+            found = _qp_step(
+                pb, C, factor, rows[:via], _time_columns(rows[:via], free_idx, pb), (H_cs, H_ss), grad
+            )
         except LinAlgError:  # dependent rows (a degenerate active set): the whole NLP's interior point
             return None
-        d_c, d_s, lam_new = kkt.step(grad, np.zeros(m_s), g)
-        lam = lam_new - rho * g  # the multipliers of the unpenalized system
-        cut, blocking = 1.0, None
-        if pb.bounds is not None:  # the step ends at the first bound it would cross
-            D = spline.control_points(d_c.reshape(spline.P, layout.n), np.zeros(layout.n), np.zeros(layout.n))
-            cut, blocking = pb.bounds.blocking(C, D)
-            if blocking is not None and cut < _MIN_CUT:  # on the bound already: hold it, step again
-                pb.bounds.active.append(blocking)
-                last, hessian = np.inf, None
-                continue
-        accepted = _line_search(
-            pb, kkt, (C, s, f, lam), (d_c, d_s), free_idx, float(grad @ d_c), alpha=cut, blocking=blocking
-        )
+        if found is None:
+            return None
+        d_c, d_s, lam, kkt = found
+        lam[: pb.size] -= rho * g[: pb.size]  # the multipliers of the unpenalized system
+        accepted = _line_search(pb, kkt, (C, s, f, lam), (d_c, d_s), free_idx, float(grad @ d_c))
         if accepted is None:
             return None
         C, s, alpha = accepted
-        if blocking is not None and alpha == cut:
-            pb.bounds.active.append(blocking)  # type: ignore[union-attr]  # blocking is None without bounds
-            hessian = None
+        alpha_last = alpha
         step = max(float(np.max(np.abs(d_c))), float(np.max(np.abs(d_s), initial=0.0)))
+        # a chord step that shrank the step less than tenfold: the next takes a new Hessian (the
+        # benchmark's free-time case at w = 1e-4, seed 5: chord steps halving, past MAX_ITER)
+        chord_ok = not chord or step <= 0.1 * last
+        chord = False
         last = step if alpha == 1.0 and exact else np.inf
-        wrong = _wrong_sign(pb, lam, grad) if last <= REUSE_STEP else None
-        if wrong is not None:  # near the set's stationary point, a bound pulling the wrong way: release it
-            del pb.bounds.active[wrong]  # type: ignore[union-attr]  # wrong is None without bounds
-            lam = np.delete(lam, pb.size + wrong)
-            last, hessian = np.inf, None
-        if limits is not None and last < np.inf and _beyond(layout, spline.knots(C), limits) > step:
-            return None
         gauss_newton += not exact
         if gauss_newton > MAX_GAUSS_NEWTON:  # far from a convex region: the whole NLP's interior point
             return None
     return None
 
 
-def _beyond(layout: Layout, x: np.ndarray, limits: tuple[np.ndarray, np.ndarray]) -> float:
-    """Return max_k,j max(q_kj − upper_j, lower_j − q_kj) [rad] of the knot positions of x (≤ 0 within)."""
-    Q = layout.split(x)[0]
-    return float(max(np.max(Q - limits[1]), np.max(limits[0] - Q)))
+def _gauss_newton_factor(pb: _Problem, Y: np.ndarray, blocks: np.ndarray) -> np.ndarray:
+    """Return the banded Cholesky factor of (1 − μ) H + μ H_GN at pieces Y (N, 4, n): μ = ¾, else 1.
 
-
-def _gauss_newton_factor(pb: _Problem, Y: np.ndarray) -> np.ndarray:
-    """Return the banded Cholesky factor of the Gauss–Newton Hessian H_GN at the pieces Y (N, 4, n).
-
+    H: the exact Hessian's interval ``blocks`` (indefinite here); the Gauss–Newton Hessian
     H_GN = Σ_k (interval k's h JᵀJ + 2wh on its jerks) (:meth:`_Problem.gauss_newton_blocks`),
-    positive definite for w > 0; the hand rows' curvature λᵀ∇²p in the control points is left
-    out (the constrained Gauss–Newton step), their curvature in the free times kept (without it
-    the times' steps overshoot: halved at every step in the benchmark's free-time case).
-    Raises LinAlgError where rounding leaves it indefinite (w ≈ 0).
+    positive definite for w > 0, leaves out the hand rows' curvature λᵀ∇²p in the control
+    points (the constrained Gauss–Newton step) and the residuals' (their curvature in the free
+    times is kept: without it the times' steps overshoot, halved at every step in the
+    benchmark's free-time case). The blend keeps what it can of the exact curvature
+    (ARMAR, 5 hand positions at w = 1e-4: 15 steps against 19 with μ = 1 always; of the
+    blends ¼, ½, ¾ only ¾ was ever positive definite in the benchmark's hand-position cases,
+    seeds 0–2: 1–3 of 10–23 steps, so the others are not tried). Raises LinAlgError where
+    rounding leaves even H_GN indefinite (w ≈ 0).
     """
-    return cholesky_banded(pb.spline.band(pb.gauss_newton_blocks(Y)), lower=True, check_finite=False)
+    gauss_newton = pb.gauss_newton_blocks(Y)
+    with contextlib.suppress(LinAlgError):
+        ab = pb.spline.band(0.25 * blocks + 0.75 * gauss_newton)
+        return cholesky_banded(ab, lower=True, check_finite=False)
+    return cholesky_banded(pb.spline.band(gauss_newton), lower=True, check_finite=False)
 
 
 def _wrong_sign(pb: _Problem, lam: np.ndarray, grad: np.ndarray) -> int | None:
@@ -950,49 +1067,126 @@ def _wrong_sign(pb: _Problem, lam: np.ndarray, grad: np.ndarray) -> int | None:
     return worst if signed[worst] < -KKT_TOL * max(1.0, float(np.max(np.abs(grad)))) else None
 
 
-def _line_search(
-    pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: float, *, alpha: float = 1.0, blocking=None
+def _qp_step(
+    pb: _Problem, C: np.ndarray, factor, via_rows: list[_Rows], A_s: np.ndarray, H_time, grad: np.ndarray
 ):
+    """Return (d_c, d_s, λ, the KKT system of its rows) of the step's QP at control points C, or None.
+
+    The QP: minimize ½ dᵀ H d + ∇fᵀ d (H the ``factor``'s metric, H_time = (H_cs, H_ss) its
+    free-time blocks) subject to the via rows' linearization A d + A_s d_s = −g and the
+    joint-limit bounds lo ≤ b(C + d) ≤ hi (linear in C: exact), by a primal active-set
+    method from d = 0 and the bounds C is on: each iteration solves the equality QP of the
+    working set (the via rows and the active bounds) with :class:`_Kkt`; a move toward it
+    that would cross an inactive bound stops at the first crossing (:meth:`_Bounds.blocking`)
+    and the bound joins the set; at the equality QP's solution the bound whose multiplier
+    has the most wrong sign (:func:`_wrong_sign`) leaves it; else it is the QP's solution, its
+    working set left in ``pb.bounds.active``. λ: the via rows' multipliers, then the active
+    bounds'. None after :data:`_QP_ITER` iterations; LinAlgError where the rows are dependent.
+    The step, of a convex QP from the feasible d = 0 (the rows held by the line search), is a
+    descent direction: ∇fᵀd ≤ −½ dᵀHd.
+    """
+    spline, bounds, n = pb.spline, pb.bounds, pb.n
+    A_via, g_via = np.vstack([r.A for r in via_rows]), np.concatenate([r.g for r in via_rows])
+    H_cs, H_ss = H_time
+    m_s = A_s.shape[1]
+    if bounds is None:
+        kkt = _Kkt(factor, A_via, A_s, H_cs, H_ss)
+        return (*kkt.step(grad, np.zeros(m_s), g_via), kkt)
+    zero = np.zeros(n)
+    D = np.zeros_like(C)  # the active-set iterate's step in the control points
+    # H⁻¹ of the via rows and the time blocks, and of each bound's row (by (point, joint)):
+    # the working set changes by one bound at a time, the factor not at all
+    solved = cho_solve_banded((factor, True), np.column_stack([A_via.T, H_cs]), check_finite=False)
+    X_via, X_s = solved[:, : A_via.shape[0]], solved[:, A_via.shape[0] :]
+    X_bound: dict[tuple[int, int], np.ndarray] = {}
+    for _ in range(_QP_ITER):
+        extra = bounds.rows(spline, C)
+        missing = [(p, j) for p, j, _ in bounds.active if (p, j) not in X_bound]
+        if missing:
+            rows = np.vstack(
+                [r.A for (p, j, _), r in zip(bounds.active, extra, strict=True) if (p, j) in missing]
+            )
+            for key, x in zip(
+                missing, cho_solve_banded((factor, True), rows.T, check_finite=False).T, strict=True
+            ):
+                X_bound[key] = x
+        A = np.vstack([A_via, *(r.A for r in extra)])
+        A_all_s = np.vstack([A_s, np.zeros((len(extra), m_s))])
+        X = np.column_stack([X_via, *(X_bound[p, j] for p, j, _ in bounds.active)])
+        kkt = _Kkt(factor, A, A_all_s, H_cs, H_ss, solved=(X, X_s))
+        d_c, d_s, lam = kkt.step(grad, np.zeros(m_s), np.r_[g_via, [float(r.g[0]) for r in extra]])
+        target = spline.control_points(d_c.reshape(spline.P, n), zero, zero)
+        alpha, blocking = bounds.blocking(C + D, target - D)
+        if blocking is not None:
+            D = D + alpha * (target - D)
+            bounds.active.append(blocking)
+            continue
+        D = target
+        wrong = _wrong_sign(pb, lam, grad)
+        if wrong is not None:
+            del bounds.active[wrong]
+            continue
+        return d_c, d_s, lam, kkt
+    return None
+
+
+def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: float):
     """Return (C, s, α) of the accepted step from ``point`` along ``direction``, or None.
 
-    ``point`` = (C, s, f, λ), ``direction`` = (d_c, d_s), ``slope`` = ∇fᵀd_c. Feasible
-    steps: the trial point α d, projected back onto the rows by Newton's corrections within
-    the span of H⁻¹Aᵀ (the rows' Jacobian taken at the trial point: quadratic convergence,
+    ``point`` = (C, s, f, λ), ``direction`` = (d_c, d_s) (the QP's, :func:`_qp_step`),
+    ``slope`` = ∇fᵀd_c. Feasible steps: the trial point α d, projected back onto the via rows
+    by Newton's corrections within the span of H⁻¹Aᵀ that leave the active bounds' rows
+    unchanged (the rows' Jacobian taken at the trial point: quadratic convergence,
     :data:`_PROJECTIONS` at most, to :data:`_PROJECTED`), accepted where the Lagrangian
     decreases (Armijo, within its rounding at the answer, ~1e-13 of f over 49 intervals);
-    else α halved, down to 10⁻⁸. ``alpha``: the first trial (the step cut at a bound);
-    ``blocking``: that bound (point, joint, side). A step cut at a bound may carry points
-    over their bounds by :data:`_CARRY` (the projection moves the bound and its neighbours,
-    crossing at nearly the same α, by O(α²d²)): they join the active set and the next
-    Newton step, their rows linear, removes their residuals.
+    else α halved, down to 10⁻⁸. Within the bounds: b(C + αd) is between b(C) and b(C + d),
+    both within them; where the corrections carry an inactive point over its bound, it
+    joins the active set and the corrections continue with its row brought to its bound
+    (H⁻¹ of its row added to the span): the accepted point is within every bound.
     """
     spline = pb.spline
     C, s, f, lam = point
     d_c, d_s = direction
     c_vars = spline.variables(C)
     P, n = c_vars.shape
-    free_points = None if pb.bounds is None else pb.bounds.inactive()
-    carry = _CARRY if blocking is not None else _BEYOND
+    m = pb.size
+    working = None if pb.bounds is None else list(pb.bounds.active)
+    alpha = 1.0
     while alpha > 1e-8:
         s_try = s.copy()
         s_try[free_idx] += alpha * d_s
         c_try = c_vars + alpha * d_c.reshape(P, n)
+        X = kkt.X
+        if working is not None:
+            pb.bounds.active = list(working)  # type: ignore[union-attr]  # working is None without bounds
         for _ in range(_PROJECTIONS if _ordered(s_try) else 0):
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
             g_try, rows_try, _ = pb.evaluate_rows(C_try, s_try, jacobian=True)
-            if float(np.max(np.abs(g_try), initial=0.0)) <= _PROJECTED:
-                if free_points is not None and pb.bounds.beyond(C_try, free_points) > carry:  # type: ignore[union-attr]
-                    break  # the projection carried a point over its bound: a shorter step
-                merit = pb.cost(C_try) + float(lam @ g_try)
-                if merit <= f + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
-                    return C_try, s_try, alpha
-                break
+            carried = g_try.size - m - (0 if working is None else len(working))  # rows of bounds held here
+            if (
+                float(np.max(np.abs(np.r_[g_try[:m], g_try[g_try.size - carried :]]), initial=0.0))
+                <= _PROJECTED
+            ):
+                if working is not None and pb.bounds.activate_beyond(C_try):  # type: ignore[union-attr]
+                    g_try, rows_try, _ = pb.evaluate_rows(C_try, s_try, jacobian=True)
+                    new = g_try.size - X.shape[1]  # the bounds just added: one row each, last
+                    added = np.vstack([r.A for r in rows_try[len(rows_try) - new :]])
+                    X = np.hstack([X, cho_solve_banded((kkt.factor, True), added.T, check_finite=False)])
+                    carried = g_try.size - m - len(working)
+                else:
+                    merit = pb.cost(C_try) + float(lam[:m] @ g_try[:m])
+                    if merit <= f + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
+                        return C_try, s_try, alpha
+                    break
             A_try = np.vstack([r.A for r in rows_try])
+            target = np.r_[g_try[:m], np.zeros(g_try.size - m - carried), g_try[g_try.size - carried :]]
             try:
-                c_try = c_try - (kkt.X @ np.linalg.solve(A_try @ kkt.X, g_try)).reshape(P, n)
+                c_try = c_try - (X @ np.linalg.solve(A_try @ X, target)).reshape(P, n)
             except np.linalg.LinAlgError:  # dependent rows at the trial point: a shorter step
                 break
         alpha /= 2.0
+    if working is not None:
+        pb.bounds.active = working  # type: ignore[union-attr]  # working is None without bounds
     return None
 
 
@@ -1001,14 +1195,20 @@ class _Kkt:
 
     Solves  H d_c + H_cs d_s + Aᵀλ = −r_c,  H_sc d_c + H_ss d_s + A_sᵀλ = −r_s,
     A d_c + A_s d_s = −r_g  by eliminating d_c = −H⁻¹(r_c + H_cs d_s + Aᵀλ): the rest is a
-    small dense system in (d_s, λ), LU-factored once.
+    small dense system K in (d_s, λ), LU-factored once, equilibrated (D K D, D = diag of
+    1 / √(the rows' largest |K|): the free times' block is ~10¹³ times the rows' in the
+    benchmark's free-time case); a pivot of D K D below 10⁻¹⁴ of the largest counts as
+    dependent rows.
     """
 
-    def __init__(self, factor, A, A_s, H_cs, H_ss):
+    def __init__(self, factor, A, A_s, H_cs, H_ss, *, solved=None):
+        """``solved``: (H⁻¹Aᵀ, H⁻¹H_cs) where the caller has them, else solved here."""
         self.factor, self.A, self.H_cs = factor, A, H_cs
         self.m_s = A_s.shape[1]
-        solved = cho_solve_banded((factor, True), np.column_stack([A.T, H_cs]), check_finite=False)
-        self.X, self.Xs = solved[:, : A.shape[0]], solved[:, A.shape[0] :]
+        if solved is None:
+            both = cho_solve_banded((factor, True), np.column_stack([A.T, H_cs]), check_finite=False)
+            solved = both[:, : A.shape[0]], both[:, A.shape[0] :]
+        self.X, self.Xs = solved
         if self.m_s:
             K12 = A_s.T - H_cs.T @ self.X
             K = np.block([[H_ss - H_cs.T @ self.Xs, K12], [K12.T, -A @ self.X]])
@@ -1016,15 +1216,18 @@ class _Kkt:
             K = -A @ self.X
         with warnings.catch_warnings():  # an exact zero pivot: raised below
             warnings.simplefilter("ignore", LinAlgWarning)
-            self.lu = lu_factor(K, check_finite=False)
-        if not np.all(np.isfinite(self.lu[0])) or np.any(np.diag(self.lu[0]) == 0.0):
+            self.scale = 1.0 / np.sqrt(np.maximum(np.max(np.abs(K), axis=1, initial=0.0), 1e-300))
+            self.lu = lu_factor(self.scale[:, None] * K * self.scale, check_finite=False)
+        pivots = np.abs(np.diag(self.lu[0]))
+        tiny = np.min(pivots, initial=1.0) <= 1e-14 * np.max(pivots, initial=1.0)
+        if not np.all(np.isfinite(self.lu[0])) or tiny:
             raise LinAlgError("the rows are linearly dependent")
 
     def step(self, r_c, r_s, r_g):
         """Return (d_c, d_s, λ) for the right-hand sides (r_c, r_s, r_g)."""
         y = cho_solve_banded((self.factor, True), r_c, check_finite=False)
         top = -r_s + self.H_cs.T @ y if self.m_s else np.zeros(0)
-        sol = lu_solve(self.lu, np.r_[top, -r_g + self.A @ y])
+        sol = self.scale * lu_solve(self.lu, self.scale * np.r_[top, -r_g + self.A @ y])
         d_s, lam = sol[: self.m_s], sol[self.m_s :]
         d_c = -(y + self.Xs @ d_s + self.X @ lam)
         return d_c, d_s, lam

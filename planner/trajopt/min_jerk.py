@@ -552,8 +552,11 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
                     if pb.cost == "joint":
                         return reduced
                     guess = reduced[0], reduced[4]  # the hand cost starts from the joint-cost optimum
-                if by_newton and reduced is not None:
-                    found = _solve_newton(pb, kind, end, guess, free, bounds_, vel, info, prior=reduced[2])
+                if by_newton and guess is None:  # no joint-cost optimum: the QP through the IK configurations
+                    guess = _joint_guess(pb, q_last, configurations)
+                if by_newton and guess is not None:
+                    prior = None if reduced is None else reduced[2]
+                    found = _solve_newton(pb, kind, end, guess, free, bounds_, vel, info, prior=prior)
                     if found is not None:
                         return found
                 by_newton = False
@@ -632,7 +635,7 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
     """Solve the hand cost through the via points by Newton's method: (x, λ_x, record, f, s), or None.
 
     :func:`planner.trajopt.hand_newton.newton` from the normalized variables and times of
-    ``guess`` (the joint-cost optimum), free times as variables; at given times the joint
+    ``guess`` (the joint-cost optimum), free times as variables; the joint
     limits as an active set on the knots and Bézier points (:func:`_bezier_point_bounds`: the
     whole NLP's variable bounds and Bézier rows). None (the whole NLP then solves) when it does not
     converge, or when its motion leaves a bound the whole NLP imposes (a knot by more than
@@ -656,11 +659,8 @@ def _solve_newton(pb: _Problem, kind: str, end, guess, free, bounds_, vel, info:
         target=pb.target if kind == "position" else None,
         q_goal=end if kind == "q" else None,
         free=free,
-        # the joint limits as an active set at given times; with free times the run declines
-        # once it leaves them (an active set there reached a local optimum 2.5e-4 above the
-        # whole NLP's: iiwa7, w = 1e-4, tests/test_trajopt_hand_newton.py's weight family)
-        bounds=None if np.any(free) else _bezier_point_bounds(pb, end, bounds_),
-        limits=checked_limits(arm, pb.q0, end) if np.any(free) else None,
+        # the joint limits as an active set, at given and at free times
+        bounds=_bezier_point_bounds(pb, end, bounds_),
     )
     if found is None:
         return None
