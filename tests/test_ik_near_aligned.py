@@ -43,8 +43,9 @@ FAST_ARMS = [(5, 1e-5, 3), (6, 1e-4, 1), (5, 0.0, 0), (6, 0.0, 0)]
 def aligned_poses(draw, arms=None):
     """Draw (digits, scale, seed, q fractions, aligning joints' values, edges, q_ref fractions, noise).
 
-    With one triple aligned, at most one of its joints is put on a limit (two are an open case).
-    The arm from ``arms`` [(digits, scale, seed)], or any (5 … 11 decimals, OFFSETS, seeds 0 … 3).
+    Up to two odd joints are put on limits (with one triple aligned, two of its family's joints
+    too: test_known_miss_two_family_joints_on_limits). The arm from ``arms`` [(digits, scale,
+    seed)], or any (5 … 11 decimals, OFFSETS, seeds 0 … 3).
     """
     if arms is None:
         digits, scale, seed = (
@@ -61,9 +62,6 @@ def aligned_poses(draw, arms=None):
     edge = np.zeros(7, dtype=int)
     for j in draw(st.lists(st.sampled_from([0, 2, 4, 6]), max_size=2, unique=True)):
         edge[j] = draw(st.sampled_from([-1, 1]))
-    family = {"corner": [], "shoulder": [0, 2, 4], "wrist": [2, 4, 6]}[kind]
-    if np.count_nonzero(edge[family]) == 2:  # two of a triple on limits: open (test_known_miss_two_...)
-        edge[family[int(np.flatnonzero(edge[family])[1])]] = 0
     u_ref = np.array(draw(st.lists(st.floats(0.02, 0.98), min_size=7, max_size=7)))
     noise = draw(st.sampled_from([None, 0.01, 0.3]))
     return digits, scale, seed, u, small, edge, u_ref, noise
@@ -99,11 +97,6 @@ def test_nearest_at_aligned_axes(rounded, case):  # noqa: F811
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: θ1 on its limit with the shoulder triple aligned (test_known_miss_shoulder_on_limit;"
-    " its derandomized examples include such a pose: 1.193 from q_ref against q's 1.119)",
-)
 @SLOW
 @given(case=aligned_poses())
 def test_nearest_at_aligned_axes_many(rounded, case):  # noqa: F811
@@ -154,6 +147,64 @@ def test_reduced_solve_and_slide(rounded, kind):  # noqa: F811
     assert solved >= len(seeds) // 2, (solved, len(seeds))
 
 
+def test_bound_cases():
+    """One or two family joints on bounds: C(3, 1)·2 + C(3, 2)·4 = 18 cases for a triple, 32 for four."""
+    lo, hi = -np.arange(1.0, 8.0), np.arange(1.0, 8.0)
+    A = np.array([True, False, True, False, True, False, False])
+    cases = aligned.bound_cases(A, lo, hi)
+    assert len(cases) == 18
+    seen = set()
+    for at in cases:
+        H = ~np.isnan(at)
+        assert 1 <= H.sum() <= 2 and not (H & ~A).any()
+        assert np.all((at[H] == lo[H]) | (at[H] == hi[H]))
+        seen.add(tuple(np.nan_to_num(at, nan=0.0)))
+    assert len(seen) == 18
+    A[6] = True
+    assert len(aligned.bound_cases(A, lo, hi)) == 4 * 2 + 6 * 4
+
+
+@pytest.mark.parametrize("on", [(0,), (0, 2)])
+def test_reduced_solve_on_bounds(rounded, on):  # noqa: F811
+    """Family joints held on bounds: the reduced solve reaches T at the curve's end or the box's corner.
+
+    6 decimals, 1e-4 m offsets, the shoulder triple aligned (θ2 = 1e-9, θ4 = 0) with θ1 (and θ3)
+    on the upper limit in q. The seeds (:func:`aligned.family_seeds` with ``at``) come from a
+    member moved 0.7 rad along the family and with the other joints 0.05 rad off q's. With two
+    held only θ5 of the family is left: the 6 equations in 5 unknowns are consistent at q
+    alone, so the answer is q (to 1e-10). With θ1 held the answer is a point of the curve on
+    θ1's bound (FK to 1e-12), the held joint exactly there.
+    """
+    arm, ik = rounded(6, 1e-4, 1)
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    q = lo + np.array([0.9, 0.5, 0.8, 0.5, 0.3, 0.7, 0.35]) * (hi - lo)
+    q[[1, 3]] = [1e-9, 0.0]
+    q[list(on)] = hi[list(on)]
+    T = arm.fk(q)
+    search = ik._polisher._search(T)
+    A, sense = _family(ik, q)
+    x = q.copy()
+    x[[0, 4]] += sense[[0, 4]] * np.array([-0.7, 0.7])
+    x[[5, 6]] += 0.05
+    held = np.isin(np.arange(7), on)
+    cases = aligned.bound_cases(A, lo, hi)
+    (at,) = [c for c in cases if np.array_equal(~np.isnan(c), held) and np.array_equal(c[held], hi[held])]
+    seeds = aligned.family_seeds(x, A, sense, q, lo, hi, scatter=2, rng=np.random.default_rng(0), at=at)
+    reached = []
+    for y in seeds:
+        assert np.array_equal(y[held], hi[held])
+        F = aligned.split(A & ~held, y, lo, hi)
+        assert F.sum() == 2 - len(on)
+        p, err = aligned.reduced_solve(search, y, F, lo, hi, tol=1e-14, held=held)
+        if err <= 1e-13:
+            assert pose_error(arm, p, T) <= 1e-12 and np.all(p >= lo) and np.all(p <= hi)
+            assert np.array_equal(p[held], hi[held])
+            reached.append(p)
+    assert reached
+    if len(on) == 2:
+        assert min(float(np.abs(p - q).max()) for p in reached) <= 1e-10
+
+
 def test_flips_keep_the_pose():
     """The shoulder and wrist flips of q give the nominal iiwa 14's pose of q (to 1e-12)."""
     arm = pl.robots.iiwa14()
@@ -179,7 +230,6 @@ def test_aligned_sets():
     assert aligned.aligned_sets(x, 1e-2) == []
 
 
-@pytest.mark.xfail(strict=True, reason="open: θ1 and θ3 both on a limit with the shoulder triple aligned")
 def test_known_miss_two_family_joints_on_limits(rounded):  # noqa: F811
     """Found by test_nearest_at_aligned_axes_many: 7 decimals, 1e-6 m offsets, θ1 and θ3 on upper limits.
 
@@ -193,7 +243,6 @@ def test_known_miss_two_family_joints_on_limits(rounded):  # noqa: F811
     aligned_check(rounded, (7, 1e-6, 3, u, {1: 1e-6, 3: -0.0}, np.array([1, 0, 1, 0, 0, 0, 0]), u_ref, None))
 
 
-@pytest.mark.xfail(strict=True, reason="open: θ1 on its limit with the shoulder triple aligned")
 def test_known_miss_shoulder_on_limit(rounded):  # noqa: F811
     """Found by test_nearest_at_aligned_axes_many: 7 decimals, 1e-6 m offsets, θ1 on its upper limit.
 

@@ -37,13 +37,14 @@ arm's own forward kinematics, the limits).
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 
 from planner.ik import numeric_lm
 
-__all__ = ["aligned_sets", "family_seeds", "flips", "reduced_solve", "slide", "split"]
+__all__ = ["aligned_sets", "bound_cases", "family_seeds", "flips", "reduced_solve", "slide", "split"]
 
 _WIDE = 0.2  # rad: θ2 or θ6 this near 0 is also tried as aligned (aligned_sets)
 _OUTER = 40  # most outer (family) steps of one reduced solve
@@ -129,11 +130,13 @@ def _step(J: np.ndarray, e: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> np.nd
     return numeric_lm.box_lm_step(J, e, _DAMP * max(float(np.abs(J).max()), 1e-300) ** 2, lb, ub)
 
 
-def _inner(search, q: np.ndarray, b: np.ndarray, lower, upper) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Gauss–Newton on the range variables b from q within the limits: (q, e, J) at its end."""
+def _inner(
+    search, q: np.ndarray, b: np.ndarray, lower, upper, *, steps: int = _INNER
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Gauss–Newton on the range variables b from q within the limits (≤ ``steps``): (q, e, J) at its end."""
     e, J = search.error_jacobian(q)
     err = float(np.linalg.norm(e))
-    for _ in range(_INNER):
+    for _ in range(steps):
         lb, ub = np.maximum(lower[b] - q[b], -_MAX_STEP), np.minimum(upper[b] - q[b], _MAX_STEP)
         db = _step(J[:, b], e, lb, ub)
         if not np.all(np.isfinite(db)):
@@ -166,12 +169,17 @@ def reduced_solve(
     coordinates; ``held`` (7,) bool joints kept at q's value (on a bound: the solutions there are
     isolated points of the curve's ends, and F solves the cokernel's equations with them);
     q stays within [lower, upper]. It stops at ‖e‖ ≤ ``tol``, where no halved
-    outer step lowers ‖e‖, after 3 outer steps without halving it, or after 40.
+    outer step lowers ‖e‖, after 3 outer steps without halving it, or after 40. With F empty
+    (all the family's joints but one held) only the inner iteration runs, up to 40 steps: the
+    6 equations in the 5 unknowns b are then consistent only at an isolated corner of the box,
+    where Gauss–Newton converges quadratically (J_b of full column rank).
     """
     b = ~F if held is None else ~F & ~held
     q = np.clip(np.array(q, dtype=float), lower, upper)
-    q, e, J = _inner(search, q, b, lower, upper)
+    q, e, J = _inner(search, q, b, lower, upper, steps=_INNER if F.any() else _OUTER)
     err = float(np.linalg.norm(e))
+    if not F.any():  # every family joint held or dependent: Gauss–Newton on the rest alone
+        return q, err
     milestone, since = err, 0
     for _ in range(_OUTER):
         if err <= tol or since >= _PATIENCE:
@@ -281,6 +289,27 @@ def slide(
     return best
 
 
+def bound_cases(A: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, most: int = 2) -> list[np.ndarray]:
+    """Return the family's joints put on bounds: x_H (7,), NaN off H, for every H ⊂ A of 1 … ``most`` joints.
+
+    Each joint of H at its lower or its upper bound (2^|H| cases per H), H leaving at least one
+    joint of A free. Where the real arm's solution curve ends on (or passes through) such a
+    face of the box, that end is an isolated point: with |H| = 1 the |A| − 2 free family
+    coordinates solve the cokernel's |A| − 2 equations; with |H| = 2 on one triple only the
+    dependent joint is left, and the 6 equations in the 5 others are consistent only where
+    the curve passes through the box's corner (:func:`reduced_solve` with ``held``).
+    """
+    idx = np.flatnonzero(A)
+    out = []
+    for k in range(1, min(most, idx.size - 1) + 1):
+        for sub in itertools.combinations(idx, k):
+            for sides in itertools.product((lower, upper), repeat=k):
+                x = np.full(7, np.nan)
+                x[list(sub)] = [side[j] for side, j in zip(sides, sub, strict=True)]
+                out.append(x)
+    return out
+
+
 def family_seeds(
     x: np.ndarray,
     A: np.ndarray,
@@ -291,22 +320,32 @@ def family_seeds(
     *,
     scatter: int,
     rng: np.random.Generator,
+    at: np.ndarray | None = None,
 ) -> list[np.ndarray]:
     """Return seeds on the ideal family through x: Σ_{j∈A} s_j θ_j = c + 2πk, the even joints between at 0.
 
     x (7,) a member (an ideal solution, :func:`aligned_sets` A), sense (7,) s_j = ±1 on A.
-    For every turn k whose sum the limits reach: ref's A-joints projected onto the sum (φ_j =
-    s_j θ_j = clip(s_j r_j + Δ) within φ_j's range, Δ by bisection: the nearest member in
-    the unweighted norm when no joint is clipped), then ``scatter`` members drawn uniformly
-    (the dependent φ from the sum, kept when within its range). The other joints are x's.
+    ``at`` (7,), NaN but on a subset H of A (:func:`bound_cases`): those joints held at its
+    values, the others of A (the free ones) meeting the sum. For every turn k whose sum the
+    free joints' limits reach: ref's free joints projected onto the sum (φ_j = s_j θ_j =
+    clip(s_j r_j + Δ) within φ_j's range, Δ by bisection: the nearest member in the
+    unweighted norm when no joint is clipped), then ``scatter`` members drawn uniformly (the
+    dependent φ from the sum, kept when within its range; none with one free joint, which
+    the sum fixes). The other joints are x's.
     """
-    idx = np.flatnonzero(A)
+    c = float(sense[A] @ x[A])
+    base = x.copy()
+    base[_even_between(A)] = 0.0
+    free = A.copy()
+    if at is not None:
+        held = ~np.isnan(at)
+        base[held] = at[held]
+        c -= float(sense[held] @ at[held])
+        free &= ~held
+    idx = np.flatnonzero(free)
     s = sense[idx]
     lo = np.minimum(s * lower[idx], s * upper[idx])
     hi = np.maximum(s * lower[idx], s * upper[idx])
-    c = float(s @ x[idx])
-    base = x.copy()
-    base[_even_between(A)] = 0.0
     out = []
     turn = 2.0 * math.pi
     for k in range(math.ceil((lo.sum() - c) / turn), math.floor((hi.sum() - c) / turn) + 1):
@@ -319,6 +358,8 @@ def family_seeds(
         y = base.copy()
         y[idx] = s * np.clip(r + 0.5 * (a + b), lo, hi)
         out.append(y)
+        if idx.size < 2:
+            continue
         phi = rng.uniform(lo, hi, (scatter, idx.size))
         phi[:, -1] = goal - phi[:, :-1].sum(1)
         for p in phi[(phi[:, -1] >= lo[-1]) & (phi[:, -1] <= hi[-1])]:

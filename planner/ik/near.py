@@ -69,7 +69,7 @@ import pinocchio as pin
 
 from planner._checks import as_matrix, as_pose, as_vector, check_count
 from planner.errors import InvalidInput, NotConverged, SolverError, Unreachable
-from planner.ik.aligned import aligned_sets, family_seeds, flips, reduced_solve, slide, split
+from planner.ik.aligned import aligned_sets, bound_cases, family_seeds, flips, reduced_solve, slide, split
 from planner.ik.polish import Polisher
 from planner.ik.srs.structure import joint_lines
 from planner.robots.arm import Arm
@@ -103,6 +103,7 @@ _ALIGNED_BAND = 1e-2  # rad: even joints this near 0 (or within the stretched el
 _REDUCED_MORE = 16  # ... and where none of those is solved, this many
 _REDUCED_PIN = 1e-2  # rad: a seed's joint this near a bound is also tried on it, held (_family_solutions)
 _REDUCED_SLIDES = 3  # ... of whose solutions the nearest this many (distinct) are slid along their curves
+_BOUND_SCATTER = 2  # members per turn drawn with family joints on bounds, besides ref's (_bound_solutions)
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -693,7 +694,8 @@ class NearIK:
                         found.append(p)
         members = [x for x in (seed, best) if x is not None] + found + self._aligned_seeds(T, ref)
         members += branches
-        found += self._reduced(T, ref, w, members)
+        bar = min((_dist(x, ref, w) for x in found), default=math.inf)
+        found += self._reduced(T, ref, w, members, bar=bar)
         found = found or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
         if found:
             return self._settled(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w, doubtful=True)
@@ -817,13 +819,17 @@ class NearIK:
                     found.append(p)
         return found
 
-    def _reduced(self, T: np.ndarray, ref: np.ndarray, w, members: list[np.ndarray]) -> list[np.ndarray]:
+    def _reduced(
+        self, T: np.ndarray, ref: np.ndarray, w, members: list[np.ndarray], *, bar: float = math.inf
+    ) -> list[np.ndarray]:
         """Return the solutions of the reduced problem at aligned axes (:mod:`planner.ik.aligned`).
 
         For each distinct aligned family among ``members`` (configurations near T's solutions:
         the elbow stretched and θ2 or θ6 near 0, :func:`aligned_sets`), its seeds
         (:func:`family_seeds`: ref projected onto each turn of the family's sum, and
         :data:`_REDUCED_SCATTER` drawn members per turn) are solved by the reduced iteration,
+        and so are its seeds with one or two family joints on bounds (:meth:`_bound_solutions`;
+        ``bar`` the distance of the nearest solution known, which prunes them); the nearest are
         slid along the solution curve to the nearest to ref, descended, and kept when they pass
         the check. Empty for other poses and structures.
         """
@@ -849,6 +855,8 @@ class NearIK:
         solved = self._family_solutions(search, families, ref, w, _REDUCED_SCATTER, rng)
         if not solved:  # the real curves are short arcs here: more seeds
             solved = self._family_solutions(search, families, ref, w, _REDUCED_MORE, rng)
+        bar = min([bar] + [c[0] for c in solved])
+        solved += self._bound_solutions(search, families, ref, w, rng, bar=bar)
         solved.sort(key=lambda c: c[0])
         out: list[np.ndarray] = []
         starts: list[np.ndarray] = []
@@ -891,6 +899,36 @@ class NearIK:
                         curve = None
                 if err <= _POLISHED_TOL:
                     solved.append((_dist(p, ref, w), p, curve))
+        return solved
+
+    def _bound_solutions(self, search, families, ref: np.ndarray, w, rng, *, bar: float) -> list:
+        """Return (distance, q, F or None) of the reduced solves with family joints held on bounds.
+
+        For each family and each case of :func:`bound_cases` (one or two of its joints on a
+        bound): seeds on the ideal family with those joints there (:func:`family_seeds` with
+        ``at``; :data:`_BOUND_SCATTER` drawn members besides ref's projection where two or more
+        stay free), solved by :func:`reduced_solve` with them held. One held: the end of a
+        solution curve on that face of the box (F its curve's coordinates, to slide inward
+        from); two: a corner of the box the curve passes through (F None: isolated). A case is
+        skipped where the held joints alone are at least ``bar`` from ref (Σ_{j∈H} w_j (b_j −
+        r_j)², a lower bound of its solutions' distance; ``bar`` lowered by each one found).
+        """
+        lo, hi = self.lower, self.upper
+        wv = np.ones(7) if w is None else w
+        solved = []
+        for x, A, sense in families:
+            for at in bound_cases(A, lo, hi):
+                held = ~np.isnan(at)
+                if float(wv[held] @ (at[held] - ref[held]) ** 2) >= bar:
+                    continue
+                free = A & ~held
+                for y in family_seeds(x, A, sense, ref, lo, hi, scatter=_BOUND_SCATTER, rng=rng, at=at):
+                    F = split(free, y, lo, hi)
+                    p, err = reduced_solve(search, y, F, lo, hi, tol=0.1 * POSE_TOL, held=held)
+                    if err <= _POLISHED_TOL:
+                        curve = split(A, p, lo, hi) if held.sum() == 1 else None
+                        solved.append((_dist(p, ref, w), p, curve))
+                        bar = min(bar, solved[-1][0])
         return solved
 
     def _widened(self):
