@@ -233,9 +233,10 @@ def test_aligned_sets():
 def test_known_miss_two_family_joints_on_limits(rounded):  # noqa: F811
     """Found by test_nearest_at_aligned_axes_many: 7 decimals, 1e-6 m offsets, θ1 and θ3 on upper limits.
 
-    θ2 = 1e-6, θ4 = 0 (the shoulder triple aligned): nearest answers 1.98 from q_ref, q is at 1.54.
-    With two of the family's three joints on their bounds the solution is an isolated corner of
-    the box, which no seed's reduced solve reaches (the held retry needs two free family joints).
+    θ2 = 1e-6, θ4 = 0 (the shoulder triple aligned): nearest answered 1.98 from q_ref, q is at 1.54
+    (a strict xfail until the bound cases). With two of the family's three joints on their bounds
+    the solution is an isolated corner of the box, which no free seed's reduced solve reaches: the
+    case with θ1 and θ3 held there (:func:`aligned.bound_cases`) solves for it.
     """
     u = np.array([0.91886283, 0.41723948, 0.91886283, 0.71058409, 0.02942349, 0.68504787, 0.2])
     u_ref = u.copy()
@@ -246,7 +247,8 @@ def test_known_miss_two_family_joints_on_limits(rounded):  # noqa: F811
 def test_known_miss_shoulder_on_limit(rounded):  # noqa: F811
     """Found by test_nearest_at_aligned_axes_many: 7 decimals, 1e-6 m offsets, θ1 on its upper limit.
 
-    θ2 = 1e-6, θ4 = 0: nearest answers 1.850 from q_ref, q is at 1.816.
+    θ2 = 1e-6, θ4 = 0: nearest answered 1.850 from q_ref, q is at 1.816 (a strict xfail until the
+    bound cases: the curve's end on θ1's bound, slid inward).
     """
     u = np.array([0.9375, 0.5, 0.9375, 0.5, 0.125, 0.75, 0.5])
     u_ref = np.array([0.75, 0.5, 0.9375, 0.5, 0.125, 0.5, 0.5])
