@@ -164,6 +164,53 @@ def test_bound_cases():
     assert len(aligned.bound_cases(A, lo, hi)) == 4 * 2 + 6 * 4
 
 
+@st.composite
+def family_slices(draw):
+    """Draw (A, sense, lo, hi, x, ref, at): an aligned set, ranges of 1 … 6 rad, ref ≤ 1 rad beyond them."""
+    A = np.zeros(7, dtype=bool)
+    A[draw(st.sampled_from([[0, 2, 4], [2, 4, 6], [0, 2, 4, 6]]))] = True
+    floats = st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7)
+    width = 1.0 + 5.0 * np.array(draw(floats))
+    lo = -width * np.array(draw(floats))
+    hi = lo + width
+    sense = np.array(draw(st.lists(st.sampled_from([-1.0, 1.0]), min_size=7, max_size=7)))
+    x = lo + np.array(draw(floats)) * width
+    ref = lo - 1.0 + np.array(draw(floats)) * (width + 2.0)
+    cases = aligned.bound_cases(A, lo, hi)
+    at = draw(st.sampled_from([None, *cases]))
+    return A, sense, lo, hi, x, ref, at
+
+
+@derandomized(40)
+@given(case=family_slices())
+def test_family_seeds_nearest_member(case):
+    """The projection of ref is its nearest member of each turn of the family (against 4,000 drawn).
+
+    Each turn k of the family (free joints meeting Σ s_j θ_j = c + 2πk, held ones at ``at``)
+    gets its first seed; no member drawn on that turn is nearer to ref over A's joints, ref
+    within the limits or up to 1 rad beyond them (the clipped ref's projection is not the
+    nearest there: 1.658 against a drawn member's 1.504 before).
+    """
+    A, sense, lo, hi, x, ref, at = case
+    rng = np.random.default_rng(0)
+    c = float(sense[A] @ x[A])
+    seeds = aligned.family_seeds(x, A, sense, ref, lo, hi, scatter=4000, rng=rng, at=at)
+
+    def turn(y):
+        return round((float(sense[A] @ y[A]) - c) / (2.0 * math.pi))
+
+    first: dict = {}
+    nearest: dict = {}
+    for y in seeds:
+        assert np.all(y[A] >= lo[A] - 1e-12) and np.all(y[A] <= hi[A] + 1e-12)
+        k, d = turn(y), float(np.linalg.norm(y[A] - ref[A]))
+        assert abs(float(sense[A] @ y[A]) - c - 2.0 * math.pi * k) <= 1e-9
+        first.setdefault(k, d)
+        nearest[k] = min(nearest.get(k, math.inf), d)
+    for k, d in first.items():
+        assert d <= nearest[k] + 1e-9, (k, d, nearest[k])
+
+
 @pytest.mark.parametrize("on", [(0,), (0, 2)])
 def test_reduced_solve_on_bounds(rounded, on):  # noqa: F811
     """Family joints held on bounds: the reduced solve reaches T at the curve's end or the box's corner.

@@ -328,10 +328,10 @@ def family_seeds(
     ``at`` (7,), NaN but on a subset H of A (:func:`bound_cases`): those joints held at its
     values, the others of A (the free ones) meeting the sum. For every turn k whose sum the
     free joints' limits reach: ref's free joints projected onto the sum (φ_j = s_j θ_j =
-    clip(s_j r_j + Δ) within φ_j's range, Δ by bisection: the nearest member in the
-    unweighted norm when no joint is clipped), then ``scatter`` members drawn uniformly (the
-    dependent φ from the sum, kept when within its range; none with one free joint, which
-    the sum fixes). The other joints are x's.
+    clip(s_j r_j + Δ) within φ_j's range, Δ by bisection: the KKT point of the nearest member
+    in the unweighted norm, ref within the limits or not), then ``scatter`` members drawn
+    uniformly (the dependent φ from the sum, kept when within its range; none with one free
+    joint, which the sum fixes). The other joints are x's.
     """
     c = float(sense[A] @ x[A])
     base = x.copy()
@@ -350,7 +350,7 @@ def family_seeds(
     turn = 2.0 * math.pi
     for k in range(math.ceil((lo.sum() - c) / turn), math.floor((hi.sum() - c) / turn) + 1):
         goal = c + turn * k
-        r = np.clip(s * ref[idx], lo, hi)
+        r = s * ref[idx]
         a, b = float((lo - r).min()), float((hi - r).max())
         for _ in range(60):
             mid = 0.5 * (a + b)

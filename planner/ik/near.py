@@ -52,7 +52,9 @@ structure. ``nearest`` then also solves the reduced problem of :mod:`planner.ik.
 converges from O(1) rad away) from seeds on each family (q_ref projected onto it, a few
 drawn members), slides the nearest few along their curves to the nearest point to q_ref,
 and lets them compete with the other seeds. Where a curve ends on a joint limit the end is
-solved with the joints on their bounds held. Some poses there lie at a maximum of the real
+solved with the joints on their bounds held, and so is every face and corner of the box that
+one or two of a family's joints on bounds make (:func:`planner.ik.aligned.bound_cases`).
+Some poses there lie at a maximum of the real
 arm's reach over the family (the curve shrinks to a point or a short arc): the reduced
 iteration then stops ~1e-11 short at other maxima, and a farther solution (or, with none
 found, NotConverged saying so, not a proof of unreachability) is returned.
