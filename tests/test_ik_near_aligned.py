@@ -300,3 +300,46 @@ def test_known_miss_shoulder_on_limit(rounded):  # noqa: F811
     u = np.array([0.9375, 0.5, 0.9375, 0.5, 0.125, 0.75, 0.5])
     u_ref = np.array([0.75, 0.5, 0.9375, 0.5, 0.125, 0.5, 0.5])
     aligned_check(rounded, (7, 1e-6, 3, u, {1: 1e-6, 3: -0.0}, np.array([1, 0, 0, 0, 0, 0, 0]), u_ref, None))
+
+
+# the branch's held-out run (new draws, arm seeds 4-9): nearest is a verified solution and no
+# farther than q, but farther than a solution that another variant of the search found
+# (digits, offset scale [m], arm seed, q, q_ref, the known solution)
+FARTHER_THAN_KNOWN = [
+    (11, 1e-5, 9,
+     [-0.5526741086397702, -1e-06, -2.96705972839, -1e-08, 2.3638960284519634, -1e-12, -3.05432619099],
+     [-1.0354028211571256, 0.941929426601718, 1.9045833290712912, -1.6370022951498657, -2.61994593141869,
+      -0.5239462170944598, -1.9294507663428628],
+     [0.24062337841269224, 4.205480019483748e-05, -0.5902364237733762, 3.092786996004251e-05,
+      -1.7830763145552855, 2.373680501034082e-05, -2.0774746400257693]),
+    (11, 1e-6, 7,
+     [2.7048892731344263, -1e-10, 2.8320280168955168, 0.0, 2.6465289932847207, 1.7514384053470913,
+      1.5770759731820196],
+     [0.7331315441519846, -0.383179824914728, -0.6472973290048283, 0.8200851976159274, 2.66157593897181,
+      -0.2827414148846581, -0.37598185246236593],
+     [0.38888873197536855, 1.0803451594201591e-06, -0.30783356940692636, 4.501132926957728e-06,
+      1.8192064134416548, 1.751437234451166, 1.5770793121196507]),
+]  # fmt: skip
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open: the reduced search's drawn family members miss the nearest curve (0.54, 0.39 rad farther)",
+)
+@pytest.mark.parametrize("case", range(len(FARTHER_THAN_KNOWN)))
+def test_known_farther_than_a_known_solution(rounded, case):  # noqa: F811
+    """nearest(fk(q), q_ref) is no farther from q_ref than a known verified solution (open).
+
+    The corner at 11 decimals, 1e-5 m offsets, θ3 and θ7 on limits: nearest answered 4.066 from
+    q_ref, a solution at 3.524 is known (main answered 4.057); the shoulder triple at 11 decimals,
+    1e-6 m: 3.512 against 3.117 (main's answer). Which curve the search reaches depends on its
+    drawn members, and so on the order of its draws.
+    """
+    digits, scale, seed, q, q_ref, known = FARTHER_THAN_KNOWN[case]
+    arm, ik = rounded(digits, scale, seed)
+    q, q_ref, known = np.array(q), np.array(q_ref), np.array(known)
+    T = arm.fk(q)
+    assert pose_error(arm, known, T) <= 1e-12 and np.all(known >= arm.lower) and np.all(known <= arm.upper)
+    s = ik.nearest(T, q_ref)
+    assert pose_error(arm, s, T) <= 1e-12
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(known - q_ref) + 1e-8, np.linalg.norm(s - q_ref)
