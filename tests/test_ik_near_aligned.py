@@ -43,8 +43,9 @@ FAST_ARMS = [(5, 1e-5, 3), (6, 1e-4, 1), (5, 0.0, 0), (6, 0.0, 0)]
 def aligned_poses(draw, arms=None):
     """Draw (digits, scale, seed, q fractions, aligning joints' values, edges, q_ref fractions, noise).
 
-    With one triple aligned, at most one of its joints is put on a limit (two are an open case).
-    The arm from ``arms`` [(digits, scale, seed)], or any (5 … 11 decimals, OFFSETS, seeds 0 … 3).
+    Up to two odd joints are put on limits (with one triple aligned, two of its family's joints
+    too: test_known_miss_two_family_joints_on_limits). The arm from ``arms`` [(digits, scale,
+    seed)], or any (5 … 11 decimals, OFFSETS, seeds 0 … 3).
     """
     if arms is None:
         digits, scale, seed = (
@@ -61,9 +62,6 @@ def aligned_poses(draw, arms=None):
     edge = np.zeros(7, dtype=int)
     for j in draw(st.lists(st.sampled_from([0, 2, 4, 6]), max_size=2, unique=True)):
         edge[j] = draw(st.sampled_from([-1, 1]))
-    family = {"corner": [], "shoulder": [0, 2, 4], "wrist": [2, 4, 6]}[kind]
-    if np.count_nonzero(edge[family]) == 2:  # two of a triple on limits: open (test_known_miss_two_...)
-        edge[family[int(np.flatnonzero(edge[family])[1])]] = 0
     u_ref = np.array(draw(st.lists(st.floats(0.02, 0.98), min_size=7, max_size=7)))
     noise = draw(st.sampled_from([None, 0.01, 0.3]))
     return digits, scale, seed, u, small, edge, u_ref, noise
@@ -99,11 +97,6 @@ def test_nearest_at_aligned_axes(rounded, case):  # noqa: F811
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: θ1 on its limit with the shoulder triple aligned (test_known_miss_shoulder_on_limit;"
-    " its derandomized examples include such a pose: 1.193 from q_ref against q's 1.119)",
-)
 @SLOW
 @given(case=aligned_poses())
 def test_nearest_at_aligned_axes_many(rounded, case):  # noqa: F811
@@ -154,6 +147,111 @@ def test_reduced_solve_and_slide(rounded, kind):  # noqa: F811
     assert solved >= len(seeds) // 2, (solved, len(seeds))
 
 
+def test_bound_cases():
+    """One or two family joints on bounds: C(3, 1)·2 + C(3, 2)·4 = 18 cases for a triple, 32 for four."""
+    lo, hi = -np.arange(1.0, 8.0), np.arange(1.0, 8.0)
+    A = np.array([True, False, True, False, True, False, False])
+    cases = aligned.bound_cases(A, lo, hi)
+    assert len(cases) == 18
+    seen = set()
+    for at in cases:
+        H = ~np.isnan(at)
+        assert 1 <= H.sum() <= 2 and not (H & ~A).any()
+        assert np.all((at[H] == lo[H]) | (at[H] == hi[H]))
+        seen.add(tuple(np.nan_to_num(at, nan=0.0)))
+    assert len(seen) == 18
+    A[6] = True
+    assert len(aligned.bound_cases(A, lo, hi)) == 4 * 2 + 6 * 4
+
+
+@st.composite
+def family_slices(draw):
+    """Draw (A, sense, lo, hi, x, ref, at): an aligned set, ranges of 1 … 6 rad, ref ≤ 1 rad beyond them."""
+    A = np.zeros(7, dtype=bool)
+    A[draw(st.sampled_from([[0, 2, 4], [2, 4, 6], [0, 2, 4, 6]]))] = True
+    floats = st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7)
+    width = 1.0 + 5.0 * np.array(draw(floats))
+    lo = -width * np.array(draw(floats))
+    hi = lo + width
+    sense = np.array(draw(st.lists(st.sampled_from([-1.0, 1.0]), min_size=7, max_size=7)))
+    x = lo + np.array(draw(floats)) * width
+    ref = lo - 1.0 + np.array(draw(floats)) * (width + 2.0)
+    cases = aligned.bound_cases(A, lo, hi)
+    at = draw(st.sampled_from([None, *cases]))
+    return A, sense, lo, hi, x, ref, at
+
+
+@derandomized(40)
+@given(case=family_slices())
+def test_family_seeds_nearest_member(case):
+    """The projection of ref is its nearest member of each turn of the family (against 4,000 drawn).
+
+    Each turn k of the family (free joints meeting Σ s_j θ_j = c + 2πk, held ones at ``at``)
+    gets its first seed; no member drawn on that turn is nearer to ref over A's joints, ref
+    within the limits or up to 1 rad beyond them (the clipped ref's projection is not the
+    nearest there: 1.658 against a drawn member's 1.504 before).
+    """
+    A, sense, lo, hi, x, ref, at = case
+    rng = np.random.default_rng(0)
+    c = float(sense[A] @ x[A])
+    seeds = aligned.family_seeds(x, A, sense, ref, lo, hi, scatter=4000, rng=rng, at=at)
+
+    def turn(y):
+        return round((float(sense[A] @ y[A]) - c) / (2.0 * math.pi))
+
+    first: dict = {}
+    nearest: dict = {}
+    for y in seeds:
+        assert np.all(y[A] >= lo[A] - 1e-12) and np.all(y[A] <= hi[A] + 1e-12)
+        k, d = turn(y), float(np.linalg.norm(y[A] - ref[A]))
+        assert abs(float(sense[A] @ y[A]) - c - 2.0 * math.pi * k) <= 1e-9
+        first.setdefault(k, d)
+        nearest[k] = min(nearest.get(k, math.inf), d)
+    for k, d in first.items():
+        assert d <= nearest[k] + 1e-9, (k, d, nearest[k])
+
+
+@pytest.mark.parametrize("on", [(0,), (0, 2)])
+def test_reduced_solve_on_bounds(rounded, on):  # noqa: F811
+    """Family joints held on bounds: the reduced solve reaches T at the curve's end or the box's corner.
+
+    6 decimals, 1e-4 m offsets, the shoulder triple aligned (θ2 = 1e-9, θ4 = 0) with θ1 (and θ3)
+    on the upper limit in q. The seeds (:func:`aligned.family_seeds` with ``at``) come from a
+    member moved 0.7 rad along the family and with the other joints 0.05 rad off q's. With two
+    held only θ5 of the family is left: the 6 equations in 5 unknowns are consistent at q
+    alone, so the answer is q (to 1e-10). With θ1 held the answer is a point of the curve on
+    θ1's bound (FK to 1e-12), the held joint exactly there.
+    """
+    arm, ik = rounded(6, 1e-4, 1)
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    q = lo + np.array([0.9, 0.5, 0.8, 0.5, 0.3, 0.7, 0.35]) * (hi - lo)
+    q[[1, 3]] = [1e-9, 0.0]
+    q[list(on)] = hi[list(on)]
+    T = arm.fk(q)
+    search = ik._polisher._search(T)
+    A, sense = _family(ik, q)
+    x = q.copy()
+    x[[0, 4]] += sense[[0, 4]] * np.array([-0.7, 0.7])
+    x[[5, 6]] += 0.05
+    held = np.isin(np.arange(7), on)
+    cases = aligned.bound_cases(A, lo, hi)
+    (at,) = [c for c in cases if np.array_equal(~np.isnan(c), held) and np.array_equal(c[held], hi[held])]
+    seeds = aligned.family_seeds(x, A, sense, q, lo, hi, scatter=2, rng=np.random.default_rng(0), at=at)
+    reached = []
+    for y in seeds:
+        assert np.array_equal(y[held], hi[held])
+        F = aligned.split(A & ~held, y, lo, hi)
+        assert F.sum() == 2 - len(on)
+        p, err = aligned.reduced_solve(search, y, F, lo, hi, tol=1e-14, held=held)
+        if err <= 1e-13:
+            assert pose_error(arm, p, T) <= 1e-12 and np.all(p >= lo) and np.all(p <= hi)
+            assert np.array_equal(p[held], hi[held])
+            reached.append(p)
+    assert reached
+    if len(on) == 2:
+        assert min(float(np.abs(p - q).max()) for p in reached) <= 1e-10
+
+
 def test_flips_keep_the_pose():
     """The shoulder and wrist flips of q give the nominal iiwa 14's pose of q (to 1e-12)."""
     arm = pl.robots.iiwa14()
@@ -179,13 +277,13 @@ def test_aligned_sets():
     assert aligned.aligned_sets(x, 1e-2) == []
 
 
-@pytest.mark.xfail(strict=True, reason="open: θ1 and θ3 both on a limit with the shoulder triple aligned")
 def test_known_miss_two_family_joints_on_limits(rounded):  # noqa: F811
     """Found by test_nearest_at_aligned_axes_many: 7 decimals, 1e-6 m offsets, θ1 and θ3 on upper limits.
 
-    θ2 = 1e-6, θ4 = 0 (the shoulder triple aligned): nearest answers 1.98 from q_ref, q is at 1.54.
-    With two of the family's three joints on their bounds the solution is an isolated corner of
-    the box, which no seed's reduced solve reaches (the held retry needs two free family joints).
+    θ2 = 1e-6, θ4 = 0 (the shoulder triple aligned): nearest answered 1.98 from q_ref, q is at 1.54
+    (a strict xfail until the bound cases). With two of the family's three joints on their bounds
+    the solution is an isolated corner of the box, which no free seed's reduced solve reaches: the
+    case with θ1 and θ3 held there (:func:`aligned.bound_cases`) solves for it.
     """
     u = np.array([0.91886283, 0.41723948, 0.91886283, 0.71058409, 0.02942349, 0.68504787, 0.2])
     u_ref = u.copy()
@@ -193,12 +291,55 @@ def test_known_miss_two_family_joints_on_limits(rounded):  # noqa: F811
     aligned_check(rounded, (7, 1e-6, 3, u, {1: 1e-6, 3: -0.0}, np.array([1, 0, 1, 0, 0, 0, 0]), u_ref, None))
 
 
-@pytest.mark.xfail(strict=True, reason="open: θ1 on its limit with the shoulder triple aligned")
 def test_known_miss_shoulder_on_limit(rounded):  # noqa: F811
     """Found by test_nearest_at_aligned_axes_many: 7 decimals, 1e-6 m offsets, θ1 on its upper limit.
 
-    θ2 = 1e-6, θ4 = 0: nearest answers 1.850 from q_ref, q is at 1.816.
+    θ2 = 1e-6, θ4 = 0: nearest answered 1.850 from q_ref, q is at 1.816 (a strict xfail until the
+    bound cases: the curve's end on θ1's bound, slid inward).
     """
     u = np.array([0.9375, 0.5, 0.9375, 0.5, 0.125, 0.75, 0.5])
     u_ref = np.array([0.75, 0.5, 0.9375, 0.5, 0.125, 0.5, 0.5])
     aligned_check(rounded, (7, 1e-6, 3, u, {1: 1e-6, 3: -0.0}, np.array([1, 0, 0, 0, 0, 0, 0]), u_ref, None))
+
+
+# the branch's held-out run (new draws, arm seeds 4-9): nearest is a verified solution and no
+# farther than q, but farther than a solution that another variant of the search found
+# (digits, offset scale [m], arm seed, q, q_ref, the known solution)
+FARTHER_THAN_KNOWN = [
+    (11, 1e-5, 9,
+     [-0.5526741086397702, -1e-06, -2.96705972839, -1e-08, 2.3638960284519634, -1e-12, -3.05432619099],
+     [-1.0354028211571256, 0.941929426601718, 1.9045833290712912, -1.6370022951498657, -2.61994593141869,
+      -0.5239462170944598, -1.9294507663428628],
+     [0.24062337841269224, 4.205480019483748e-05, -0.5902364237733762, 3.092786996004251e-05,
+      -1.7830763145552855, 2.373680501034082e-05, -2.0774746400257693]),
+    (11, 1e-6, 7,
+     [2.7048892731344263, -1e-10, 2.8320280168955168, 0.0, 2.6465289932847207, 1.7514384053470913,
+      1.5770759731820196],
+     [0.7331315441519846, -0.383179824914728, -0.6472973290048283, 0.8200851976159274, 2.66157593897181,
+      -0.2827414148846581, -0.37598185246236593],
+     [0.38888873197536855, 1.0803451594201591e-06, -0.30783356940692636, 4.501132926957728e-06,
+      1.8192064134416548, 1.751437234451166, 1.5770793121196507]),
+]  # fmt: skip
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open: the reduced search's drawn family members miss the nearest curve (0.54, 0.39 rad farther)",
+)
+@pytest.mark.parametrize("case", range(len(FARTHER_THAN_KNOWN)))
+def test_known_farther_than_a_known_solution(rounded, case):  # noqa: F811
+    """nearest(fk(q), q_ref) is no farther from q_ref than a known verified solution (open).
+
+    The corner at 11 decimals, 1e-5 m offsets, θ3 and θ7 on limits: nearest answered 4.066 from
+    q_ref, a solution at 3.524 is known (main answered 4.057); the shoulder triple at 11 decimals,
+    1e-6 m: 3.512 against 3.117 (main's answer). Which curve the search reaches depends on its
+    drawn members, and so on the order of its draws.
+    """
+    digits, scale, seed, q, q_ref, known = FARTHER_THAN_KNOWN[case]
+    arm, ik = rounded(digits, scale, seed)
+    q, q_ref, known = np.array(q), np.array(q_ref), np.array(known)
+    T = arm.fk(q)
+    assert pose_error(arm, known, T) <= 1e-12 and np.all(known >= arm.lower) and np.all(known <= arm.upper)
+    s = ik.nearest(T, q_ref)
+    assert pose_error(arm, s, T) <= 1e-12
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(known - q_ref) + 1e-8, np.linalg.norm(s - q_ref)
