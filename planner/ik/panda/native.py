@@ -72,6 +72,8 @@ def library():
             lib.panda_fk.restype = None
             lib.panda_verify.argtypes = [ptr, i32, i32, ptr, ptr, ptr]
             lib.panda_verify.restype = None
+            lib.panda_atan2.argtypes = [i32, ptr, ptr, ptr]
+            lib.panda_atan2.restype = None
             lib.panda_prm_size.argtypes = []
             lib.panda_prm_size.restype = i32
         _LIBRARY.append(lib)

@@ -89,6 +89,47 @@ static void flange(const double *prm, const double *T, Pose *P) {
     for (int i = 0; i < 3; i++) P->P7[i] = t[i] - dt * P->z7[i];
 }
 
+/* atan2(y, x) [rad] in [−π, π], within 2 ulp of the exact value (the tests hold it to libm's
+ * over a dense sample): one division, then the reduction and polynomial of fdlibm's atan
+ * (s_atan.c, Sun Microsystems: error below 1 ulp) on t = |y|/|x| written as a ratio of
+ * |y| and |x| (t < 7/16: t; < 11/16: (2t − 1)/(2 + t), atan(1/2) + that; < 19/16: (t − 1)/(t + 1),
+ * π/4 + that; < 39/16: (t − 3/2)/(1 + 3t/2), atan(3/2) + that; else −1/t, π/2 + that; each
+ * difference 2|y| − |x|, |y| − |x|, |y| − 3|x|/2 exact by Sterbenz's lemma on its range), then
+ * the quadrant: π − a for x < 0, the sign of y. |x| and |y| both tiny (huge) are scaled by 2^600
+ * (2^−600) first, exactly. Zeros and non-finite arguments go to libm's
+ * atan2 (its signed-zero and infinity cases). Fewer than half of libm's instructions (its atan2
+ * is correctly rounded, with a multi-precision fallback): benchmarks/ik_panda.md. */
+static inline __attribute__((always_inline)) double fast_atan2(double y, double x) {
+    static const double hi[4] = {4.63647609000806093515e-01, 7.85398163397448278999e-01,
+                                 9.82793723247329054082e-01, 1.57079632679489655800e+00};
+    static const double lo[4] = {2.26987774529616870924e-17, 3.06161699786838301793e-17,
+                                 1.39033110312309984516e-17, 6.12323399573676603587e-17};
+    static const double aT[11] = {3.33333333333329318027e-01,  -1.99999999998764832476e-01,
+                                  1.42857142725034663711e-01,  -1.11111104054623557880e-01,
+                                  9.09088713343650656196e-02,  -7.69187620504482999495e-02,
+                                  6.66107313738753120669e-02,  -5.83357013379057348645e-02,
+                                  4.97687799461593236017e-02,  -3.65315727442169155270e-02,
+                                  1.62858201153657823623e-02};
+    static const double PI_LO = 1.2246467991473531772e-16; /* π − PI */
+    double ax = fabs(x), ay = fabs(y);
+    if (!(ax < INFINITY && ay < INFINITY) || !(ax > 0.0 || ay > 0.0)) return atan2(y, x);
+    if (ax < 0x1p-900 && ay < 0x1p-900) ax *= 0x1p600, ay *= 0x1p600; /* exact: no subnormal products */
+    if (ax > 0x1p1000 || ay > 0x1p1000) ax *= 0x1p-600, ay *= 0x1p-600; /* no overflow in the ratio's terms */
+    int id;
+    double u;
+    if (ay < 0.4375 * ax) id = -1, u = ay / ax;
+    else if (ay < 0.6875 * ax) id = 0, u = (2.0 * ay - ax) / (2.0 * ax + ay);
+    else if (ay < 1.1875 * ax) id = 1, u = (ay - ax) / (ay + ax);
+    else if (ay < 2.4375 * ax) id = 2, u = (ay - 1.5 * ax) / (ax + 1.5 * ay);
+    else id = 3, u = -ax / ay;
+    double z = u * u, w = z * z;
+    double s1 = z * (aT[0] + w * (aT[2] + w * (aT[4] + w * (aT[6] + w * (aT[8] + w * aT[10])))));
+    double s2 = w * (aT[1] + w * (aT[3] + w * (aT[5] + w * (aT[7] + w * aT[9]))));
+    double a = id < 0 ? u - u * (s1 + s2) : hi[id] - ((u * (s1 + s2) - lo[id]) - u);
+    if (signbit(x)) a = PI - (a - PI_LO);
+    return copysign(a, y);
+}
+
 static double wrap(double x, double lo, double eps) {
     double base = lo - eps, r = x - base;
     if (r < 0.0 || r >= TWO_PI) {
@@ -192,10 +233,10 @@ static void plane_rows(const double *prm, const Pose *P, const Elbow *E, double 
         y4[i] = -col0[i] * E->s4 + col2[i] * E->c4;
         z4[i] = -m[i];
     }
-    double sin2 = sqrt(col2[0] * col2[0] + col2[1] * col2[1]), a2 = atan2(sin2, col2[2]);
-    double q5 = wrap(atan2(dot(x4, E->z6), dot(z4, E->z6)), lo[4], weps);
-    double q6 = wrap(atan2(dot(y4, E->x6), -dot(y4, P->z7)), lo[5], weps);
-    double a1 = atan2(col2[1], col2[0]), sig = atan2(col0[1] - m[0], col0[0] + m[1]);
+    double sin2 = sqrt(col2[0] * col2[0] + col2[1] * col2[1]), a2 = fast_atan2(sin2, col2[2]);
+    double q5 = wrap(fast_atan2(dot(x4, E->z6), dot(z4, E->z6)), lo[4], weps);
+    double q6 = wrap(fast_atan2(dot(y4, E->x6), -dot(y4, P->z7)), lo[5], weps);
+    double a1 = fast_atan2(col2[1], col2[0]), sig = fast_atan2(col0[1] - m[0], col0[0] + m[1]);
     for (int is = 0; is < 2; is++) {
         double *r = rows + 7 * is;
         double q1 = is == 0 ? a1 : (a1 > 0.0 ? a1 - PI : a1 + PI), q3 = sig - q1;
@@ -456,7 +497,7 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
                 y4[i] = -col0[i] * s4 + col2[i] * c4;
                 z4[i] = -m[i];
             }
-            double sin2 = sqrt(col2[0] * col2[0] + col2[1] * col2[1]), a2 = atan2(sin2, col2[2]);
+            double sin2 = sqrt(col2[0] * col2[0] + col2[1] * col2[1]), a2 = fast_atan2(sin2, col2[2]);
             double m_s[2];
             int stop_s[2], need = 0;
             for (int is = 0; is < 2; is++) {
@@ -475,11 +516,11 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
                     if (only < 0 || bb + is == only) M[bb + is] = m_s[is];
                 continue;
             }
-            double q6 = wrap(atan2(dot(y4, x6), -dot(y4, P->z7)), lo[5], weps);
-            double q5 = wrap(atan2(dot(x4, z6), dot(z4, z6)), lo[4], weps);
+            double q6 = wrap(fast_atan2(dot(y4, x6), -dot(y4, P->z7)), lo[5], weps);
+            double q5 = wrap(fast_atan2(dot(x4, z6), dot(z4, z6)), lo[4], weps);
             /* q1 = atan2(r23, r13), q3 = σ − q1 with σ = q1 + q3 = atan2(r21 − r12, r11 + r22):
              * exact at any q2 (closed_form.py, step 5) */
-            double a1 = atan2(col2[1], col2[0]), sig = atan2(col0[1] - m[0], col0[0] + m[1]);
+            double a1 = fast_atan2(col2[1], col2[0]), sig = fast_atan2(col0[1] - m[0], col0[0] + m[1]);
             double t6 = jmargin(prm, 5, q6), t5 = jmargin(prm, 4, q5);
             for (int is = 0; is < 2; is++) {
                 int b = bb + is;
@@ -2007,6 +2048,11 @@ void panda_verify(const double *prm, int n, int k, const double *Ts, const doubl
         double defect = rotation_defect(Ts + 16 * i);
         for (int j = 0; j < k; j++) ok[k * i + j] = (unsigned char)check_one(prm, Ts + 16 * i, Q + 7 * (k * i + j), defect);
     }
+}
+
+/* fast_atan2 elementwise (for the tests): out (n) from y, x (n) */
+void panda_atan2(int n, const double *y, const double *x, double *out) {
+    for (int i = 0; i < n; i++) out[i] = fast_atan2(y[i], x[i]);
 }
 
 int panda_prm_size(void) { return PRM_SIZE; }
