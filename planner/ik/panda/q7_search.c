@@ -992,11 +992,20 @@ typedef struct {
 
 typedef double (*ObjectiveFn)(const Objective *o, double x);
 
+/* brent_min's report of a descent to one end of its bracket: after `after` steps, every one a
+ * golden section, one end of [a, b] not moved (the other moved): it stops there (*stopped = 2)
+ * with the bracket in (a, b) */
+typedef struct {
+    int after;
+    double a, b;
+} Descent;
+
 static double brent_min(ObjectiveFn f, const Objective *o, double a, double b, double xtol, int maxit,
-                        int (*stop)(const Objective *o, double fx), double *fmin, int *stopped) {
+                        int (*stop)(const Objective *o, double fx), double *fmin, int *stopped, Descent *run) {
     const double CGOLD = 0.3819660112501051; /* (3 − √5)/2 */
-    double x = a + CGOLD * (b - a), w = x, v = x, d = 0.0, e = 0.0;
+    double x = a + CGOLD * (b - a), w = x, v = x, d = 0.0, e = 0.0, a0 = a, b0 = b;
     double fx = f(o, x), fw = fx, fv = fx;
+    int golden_only = 1;
     *stopped = 0;
     if (stop && stop(o, fx)) {
         *stopped = 1;
@@ -1004,6 +1013,11 @@ static double brent_min(ObjectiveFn f, const Objective *o, double a, double b, d
         return x;
     }
     for (int it = 0; it < maxit; it++) {
+        if (run && it == run->after && golden_only && (a == a0) != (b == b0)) { /* a descent to one end */
+            run->a = a, run->b = b;
+            *stopped = 2;
+            break;
+        }
         if (fx - o->lip * (b - a) > 0.0) break; /* f > 0 all over [a, b]: nothing to stop at */
         double xm = 0.5 * (a + b), tol1 = xtol, tol2 = 2.0 * tol1;
         if (fabs(x - xm) <= tol2 - 0.5 * (b - a)) break;
@@ -1019,7 +1033,7 @@ static double brent_min(ObjectiveFn f, const Objective *o, double a, double b, d
                 d = p / q;
                 double u = x + d;
                 if (u - a < tol2 || b - u < tol2) d = copysign(tol1, xm - x);
-                golden = 0;
+                golden = golden_only = 0;
             }
         }
         if (golden) {
@@ -1065,7 +1079,7 @@ static int hidden_point(const double *prm, const Pose *P, double a, double b, in
     Objective o = {prm, P, br, sign, NULL, NULL, lip};
     double fmin;
     int stopped;
-    *x = brent_min(neg_margin, &o, a, b, prm[PRM_END_TOL], 100, margin_flips, &fmin, &stopped);
+    *x = brent_min(neg_margin, &o, a, b, prm[PRM_END_TOL], 100, margin_flips, &fmin, &stopped, NULL);
     return stopped;
 }
 
@@ -1693,14 +1707,39 @@ static double dist_objective(const Objective *o, double t) {
 }
 
 /* PandaIK._golden_min for one search: the minimizer of D_br on [a, b] (Brent's method; the
- * reference takes golden sections) */
+ * reference takes golden sections). A search whose first DESCENT_AFTER steps are golden
+ * sections moving towards one end E of the bracket (D falls towards E at every point, so far)
+ * goes on by probes x_k = E + (x − E)/10^k (x its best point) while D falls, to the tolerance:
+ * where a probe's D rises again the minimum lies between that probe and the point two before
+ * (the lowest between them), which Brent's method then searches to the tolerance; else the
+ * probe nearest E is the minimizer. Brent's golden sections would take ~40 steps down to E
+ * (most searches over a partial cell at an interval's end do: D falls to the end, itself a
+ * candidate); the probes take ~8 and find a turn at any scale above the tolerance: next to a
+ * reach end D − D(E) ≈ α√s + βs (s = |x − E|) turns at s = (α/2β)² and is below D(E) on
+ * s < 4 (α/2β)², which holds a probe or its neighbour. */
+#define DESCENT_AFTER 5
+#define DESCENT_RATIO 0.1
+
 static double golden_dist(const double *prm, const Pose *P, double a, double b, int br, const double *qr,
                           const double *wt) {
     Objective o = {prm, P, br, 1.0, qr, wt, INFINITY};
-    double fmin;
+    double fmin, xtol = dmin(prm[PRM_XTOL], 1e-6 * (b - a)); /* relative in the narrow cells round a shoulder event */
     int stopped;
-    /* relative to the bracket in the narrow cells around a shoulder event */
-    return brent_min(dist_objective, &o, a, b, dmin(prm[PRM_XTOL], 1e-6 * (b - a)), 100, NULL, &fmin, &stopped);
+    Descent run = {DESCENT_AFTER, a, b};
+    double x = brent_min(dist_objective, &o, a, b, xtol, 100, NULL, &fmin, &stopped, &run);
+    if (stopped != 2) return x;
+    double end = run.a == a ? a : b, far = run.a == a ? run.b : run.a, s = fabs(x - end), fx = fmin;
+    double sgn = x > end ? 1.0 : -1.0;
+    for (s *= DESCENT_RATIO; s >= xtol; s *= DESCENT_RATIO) {
+        double p = end + sgn * s, fp = dist_objective(&o, p);
+        if (fp <= fx) { /* still falling towards the end */
+            far = x, x = p, fx = fp;
+            continue;
+        }
+        double y = brent_min(dist_objective, &o, dmin(p, far), dmax(p, far), xtol, 100, NULL, &fmin, &stopped, NULL);
+        return fmin <= fx ? y : x;
+    }
+    return x;
 }
 
 typedef struct {
