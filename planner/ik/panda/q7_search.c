@@ -130,11 +130,16 @@ static inline __attribute__((always_inline)) double fast_atan2(double y, double 
     return copysign(a, y);
 }
 
-static double wrap(double x, double lo, double eps) {
+/* x moved by whole turns into [lo − eps, lo − eps + 2π). Within one turn of it (every angle of
+ * the closed form) one exact step: r − 2π for r ∈ [2π, 4π) (Sterbenz), r + 2π for r ∈ (−2π, 0),
+ * as fmod(r, 2π) (exact) and the + 2π after it give */
+static inline double wrap(double x, double lo, double eps) {
     double base = lo - eps, r = x - base;
-    if (r < 0.0 || r >= TWO_PI) {
-        r = fmod(r, TWO_PI);
+    if (r < 0.0) {
+        r = r > -TWO_PI ? r : fmod(r, TWO_PI);
         if (r < 0.0) r += TWO_PI;
+    } else if (r >= TWO_PI) {
+        r = r < 2.0 * TWO_PI ? r - TWO_PI : fmod(r, TWO_PI);
     }
     return base + r;
 }
@@ -516,17 +521,34 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
                     if (only < 0 || bb + is == only) M[bb + is] = m_s[is];
                 continue;
             }
-            double q6 = wrap(fast_atan2(dot(y4, x6), -dot(y4, P->z7)), lo[5], weps);
-            double q5 = wrap(fast_atan2(dot(x4, z6), dot(z4, z6)), lo[4], weps);
+            /* q6 and q5 are shared by the flips; with full = 0 an angle is computed only when a
+             * flip asked for goes on to it (not stopped before): on6 for q5, on5 for q1 and q3 */
+            double q6 = wrap(fast_atan2(dot(y4, x6), -dot(y4, P->z7)), lo[5], weps), t6 = jmargin(prm, 5, q6);
+            int on6 = full;
+            for (int is = 0; is < 2; is++) on6 |= (only < 0 || bb + is == only) && !stop_s[is] && !(t6 < skip);
+            double q5 = NAN, t5 = NAN, a1 = NAN, sig = NAN;
+            if (on6) {
+                q5 = wrap(fast_atan2(dot(x4, z6), dot(z4, z6)), lo[4], weps);
+                t5 = jmargin(prm, 4, q5);
+            }
+            int on5 = full || (on6 && !(t5 < skip));
             /* q1 = atan2(r23, r13), q3 = σ − q1 with σ = q1 + q3 = atan2(r21 − r12, r11 + r22):
              * exact at any q2 (closed_form.py, step 5) */
-            double a1 = fast_atan2(col2[1], col2[0]), sig = fast_atan2(col0[1] - m[0], col0[0] + m[1]);
-            double t6 = jmargin(prm, 5, q6), t5 = jmargin(prm, 4, q5);
+            if (on5) a1 = fast_atan2(col2[1], col2[0]), sig = fast_atan2(col0[1] - m[0], col0[0] + m[1]);
             for (int is = 0; is < 2; is++) {
                 int b = bb + is;
                 if (only >= 0 && b != only) continue;
                 double mm = m_s[is];
                 int st = stop_s[is];
+                if (!on5) { /* full = 0 and the flip stops at q6 or q5, or before: M_b < −skip, no row */
+                    const double t65[2] = {t6, t5};
+                    for (int k = 0; k < 2 && !st; k++) {
+                        mm = dmin(mm, t65[k]);
+                        st = t65[k] < skip;
+                    }
+                    M[b] = isnan(mm) ? -INFINITY : mm;
+                    continue;
+                }
                 double *qb = q + 7 * b;
                 double q1 = is == 0 ? a1 : (a1 > 0.0 ? a1 - PI : a1 + PI);
                 double q3 = sig - q1;
@@ -694,9 +716,15 @@ static int grid_values(const double *prm, const Pose *P, double a, double b, int
     } else {
         t[0] = a;
     }
-    memcpy(t + n, ev, (size_t)ne * sizeof(double));
+    for (int i = 1; i < ne; i++) { /* the events sorted (insertion: a few), then merged into the sorted grid */
+        double v = ev[i];
+        int j = i;
+        for (; j > 0 && ev[j - 1] > v; j--) ev[j] = ev[j - 1];
+        ev[j] = v;
+    }
+    for (int i = n - 1, j = ne - 1, out = n + ne - 1; j >= 0; out--) /* a grid value first among equals */
+        t[out] = i >= 0 && t[i] > ev[j] ? t[i--] : ev[j--];
     n += ne;
-    qsort(t, n, sizeof(double), cmp_double);
     int m = 0;
     for (int i = 0; i < n; i++)
         if (m == 0 || t[i] - t[m - 1] > prm[PRM_DISTINCT]) t[m++] = t[i]; /* intervals._DISTINCT */
@@ -1929,14 +1957,14 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
         if (best.n == 0) {
             status = 1;
         } else {
-            status = 3; /* unless a candidate passes check_one, nearest first */
-            for (int k = best.n - 1; k >= 0; k--) {
+            status = 3; /* unless a candidate passes check_one, nearest first (q_out then the nearest) */
+            for (int k = 0; k < best.n && status == 3; k++) {
                 double x[7];
                 memcpy(x, best.c[k].q, sizeof(x));
                 clip_row(prm, x);
                 split_row(prm, &P, T, defect, x, qr, wt);
                 int ok = check_one(prm, T, x, defect);
-                if (ok || status == 3) {
+                if (ok || k == 0) {
                     memcpy(q_out, x, sizeof(x));
                     info[0] = best.c[k].br;
                     info[1] = best.c[k].t;
