@@ -766,25 +766,20 @@ static void turns(const Grid *g, double *d, double skip, const unsigned char *ex
 
 /* how far the joints of branch b turn over cell c (points c, c + 1) away from their rate on
  * the neighbouring cells whose far point is computed, [rad]: max_j |d_c − d_n h_c / h_n|
- * (h the cells' widths); without such a neighbour, max_j |d_c| */
-static double bend(const Grid *g, const double *d, int c, int b, double skip) {
-    double hc = g->t[c + 1] - g->t[c], out = 0.0;
+ * (h the cells' widths; rl = h_c / h_l and rr = h_c / h_r the cell's, used where h_n > 0);
+ * without such a neighbour, max_j |d_c| */
+static double bend(const Grid *g, const double *d, int c, int b, double skip, double rl, double rr) {
+    double out = 0.0;
     int left = c > 0 && g->M[8 * (c - 1) + b] >= skip, right = c + 2 < g->n && g->M[8 * (c + 2) + b] >= skip;
     const double *dc = d + 48 * c + 6 * b;
     if (!left && !right) {
         for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j]));
         return out;
     }
-    if (left) {
-        double hl = g->t[c] - g->t[c - 1];
-        if (hl > 0.0)
-            for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j] - dc[j - 48] * (hc / hl)));
-    }
-    if (right) {
-        double hr = g->t[c + 2] - g->t[c + 1];
-        if (hr > 0.0)
-            for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j] - dc[j + 48] * (hc / hr)));
-    }
+    if (left && g->t[c] - g->t[c - 1] > 0.0)
+        for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j] - dc[j - 48] * rl));
+    if (right && g->t[c + 2] - g->t[c + 1] > 0.0)
+        for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j] - dc[j + 48] * rr));
     return out;
 }
 
@@ -889,14 +884,20 @@ static double dist2(const double *x, const double *qr, const double *wt);
  * B->rows or later) */
 static void tighten(const double *prm, const Grid *g, Bound *B) {
     if (!B) return;
-    for (int i = 0; i < g->n; i++)
-        for (int b = 0; b < 8 && g->qi[i] >= B->rows; b++) {
+    const double *lo = prm + PRM_LO, *hi = prm + PRM_HI, *qr = B->qr, *wt = B->wt;
+    for (int i = 0; i < g->n; i++) {
+        if (g->qi[i] < B->rows) continue;
+        for (int b = 0; b < 8; b++) {
             if (!(g->M[8 * i + b] >= 0)) continue;
-            double x[7];
-            memcpy(x, g->q + 56 * g->qi[i] + 7 * b, sizeof(x));
-            clip_row(prm, x);
-            B->best = dmin(B->best, dist2(x, B->qr, B->wt));
+            const double *x = g->q + 56 * g->qi[i] + 7 * b;
+            double v = 0.0; /* dist2 of the clipped row */
+            for (int j = 0; j < 7; j++) {
+                double y = clamp(x[j], lo[j], hi[j]);
+                v += wt[j] * (y - qr[j]) * (y - qr[j]);
+            }
+            B->best = dmin(B->best, v);
         }
+    }
     B->rows = g->n;
 }
 
@@ -961,11 +962,13 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B) {
         for (int c = 0; c + 1 < n && okay; c++) {
             if (!exam[c]) continue;
             const double *M0 = g->M + 8 * c, *M1 = g->M + 8 * (c + 1);
-            double jump = 0.0;
+            double jump = 0.0, hc = g->t[c + 1] - g->t[c], hl = c > 0 ? g->t[c] - g->t[c - 1] : 0.0;
+            double hr = c + 2 < n ? g->t[c + 2] - g->t[c + 1] : 0.0;
+            double rl = hl > 0.0 ? hc / hl : 0.0, rr = hr > 0.0 ? hc / hr : 0.0; /* bend's, once per cell */
             for (int b = 0; b < 8; b++) {
                 int in0 = M0[b] >= skip, in1 = M1[b] >= skip;
                 double v = 0.0;
-                if (in0 && in1) v = bend(g, d, c, b, skip);
+                if (in0 && in1) v = bend(g, d, c, b, skip, rl, rr);
                 else if ((in0 || in1) && isfinite(M0[b]) && isfinite(M1[b])) v = fabs(M1[b] - M0[b]);
                 /* only a branch that can raise the cell's pieces is asked whether nearest prunes it */
                 if (v > jump && v > smooth && !pruned(prm, g, c, b, B)) jump = v;
@@ -1188,16 +1191,16 @@ static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out, con
         for (int b = 0; b < 8; b++) {
             double ml = Ml[b], mc = Mc[b], mr = Mr[b];
             if (!(isfinite(ml) && isfinite(mc) && isfinite(mr))) continue;
-            /* how far M_b can get from mc within the window at the steeper of its slopes */
-            double reach = dmax(fabs(mc - ml) / hl, fabs(mc - mr) / hr) * dmax(hl, hr);
-            if (!(fabs(mc) <= 2.0 * reach)) continue;
-            double sign;
+            double sign; /* a local extremum of M_b of the other feasibility's side first (no division) */
             if (mc < 0 && mc >= ml && mc >= mr) sign = 1.0;
             else if (mc >= 0 && mc <= ml && mc <= mr) sign = -1.0;
             else continue;
+            /* how far M_b can get from mc within the window at the steeper of its slopes */
+            double slope = dmax(fabs(mc - ml) / hl, fabs(mc - mr) / hr);
+            if (!(fabs(mc) <= 2.0 * (slope * dmax(hl, hr)))) continue;
             if (B && (c == 0 || pruned(prm, g, c - 1, b, B)) && (c == m - 1 || pruned(prm, g, c, b, B))) continue;
             /* the search gives up where M_b, at HIDDEN_LIP × its steeper grid slope, cannot cross 0 */
-            double x, lip = HIDDEN_LIP * dmax(fabs(mc - ml) / hl, fabs(mc - mr) / hr);
+            double x, lip = HIDDEN_LIP * slope;
             if (hidden_point(prm, P, ta, tb, b, sign, lip, &x) && !vec_push(out, x)) return 0;
         }
     }
