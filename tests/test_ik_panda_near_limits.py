@@ -197,6 +197,23 @@ def test_found_on_the_rounded_text(tmp_path, name):
     assert np.linalg.norm(ik.nearest(ik.arm.fk(q), q) - q) <= 1e-10
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="open: on pybullet's text, q2 and q3 1e-7 and 1e-6 inside their lower limits, q4 = -1e-5 "
+    "(next to the elbow's continuum), q_ref = q + 1 rad in q3: nearest answers 1.568 from q_ref "
+    "against q's 1.0 (the kernels of main and of this branch alike); found by the slow strategy",
+)
+def test_q2_q3_at_lower_limits_next_to_the_elbow_continuum(tmp_path):
+    """The answer of nearest is no farther from q_ref than q (to 1e-6, the tolerance at q4 = −1e-5)."""
+    ik = _pybullet_ik(tmp_path)
+    u = np.array([0.5, 0.5, 0.5, 0.5, 0.828125, 0.125, 0.6171875])
+    q = seed_configuration(
+        ik, u, np.array([0, -1, -1, 1, 0, 0, 0]), np.array([1e-3, 1e-7, 1e-6, 1e-5, 1e-3, 1e-3, 1e-3])
+    )
+    q_ref = np.clip(q + np.eye(7)[2], ik.lower, ik.upper)
+    assert np.linalg.norm(ik.nearest(ik.arm.fk(q), q_ref) - q_ref) <= np.linalg.norm(q - q_ref) + 1e-6
+
+
 def test_own_q7_with_q2_and_q5_at_limits(tmp_path):
     """On pybullet's text, FOUND_ROUNDED["q2_q5_at_limits"]: q's own q7 = 0 is in the intervals.
 
