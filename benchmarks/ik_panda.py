@@ -19,8 +19,13 @@ independent random in-limit q_ref (seeded):
   nearest of all solutions, on an ETS built from the same joint placements.
 
 * with ``--interleaved N``: the three tips' ``nearest`` (random q_ref) and ``ik_LM`` timed in
-  turn on the same N poses (the flange poses are the same for every tip: a tip is a fixed
-  offset), so that a drift of the machine's load reads as no tip's cost (thread CPU time);
+  turn, N poses each (their own per tip: the same flange pose twice in a row would find the
+  branch predictor trained on it), so that a drift of the machine's load reads as no tip's
+  cost (thread CPU time);
+
+* with ``--calls N``: only N ``nearest`` calls (panda_link8, random q_ref, the seed's poses),
+  nothing timed or printed: run under ``valgrind --tool=callgrind`` and divide ``ffi_call``'s
+  inclusive instruction count by N for the instructions per call (no load dependence);
 
 * with ``--singular N``: on example-robot-data's URDF, the same text with pybullet's rounded
   constants (π/2 written 1.57079632679, long decimals to 11 places) and that with q4's upper
@@ -33,7 +38,7 @@ Timings are medians of single calls (perf_counter and thread_time; the machine i
 its load average is printed).
 
     python benchmarks/ik_panda.py [--poses N] [--dense N] [--dense-points N] [--reference N]
-                                  [--singular N]
+                                  [--singular N] [--interleaved N] [--calls N]
 """
 
 from __future__ import annotations
@@ -207,6 +212,17 @@ def run_tip(tip: str, args) -> dict:
     return out
 
 
+def run_calls(n: int, seed: int) -> None:
+    """N nearest calls (panda_link8, random q and q_ref) for an instruction count under callgrind."""
+    arm = pl.robots.from_urdf(_urdf(), tip=TIPS[0])
+    ik = PandaIK(arm)
+    rng = np.random.default_rng(seed)
+    Q = rng.uniform(arm.lower, arm.upper, (n, 7))
+    R = rng.uniform(arm.lower, arm.upper, (n, 7))
+    for T, r in zip(arm.fk_batch(Q), R, strict=True):
+        ik.nearest(T, r)
+
+
 def run_interleaved(n: int, seed: int) -> dict:
     """Median thread CPU time [µs] of nearest (random q_ref) and ik_LM per tip, timed in turn per pose."""
     arms = {tip: pl.robots.from_urdf(_urdf(), tip=tip) for tip in TIPS}
@@ -214,21 +230,24 @@ def run_interleaved(n: int, seed: int) -> dict:
     lms = {tip: _rtb_solver(arm) for tip, arm in arms.items()}
     rng = np.random.default_rng(seed)
     arm0 = arms[TIPS[0]]
-    Q = rng.uniform(arm0.lower, arm0.upper, (n, 7))
-    R = rng.uniform(arm0.lower, arm0.upper, (n, 7))
-    Ts = {tip: arm.fk_batch(Q) for tip, arm in arms.items()}
+    # poses of their own per tip: the tips' flange poses of one q are the same, so a second tip
+    # on them would retrace the first's branches with the branch predictor trained (11-25 %
+    # faster, benchmarks/ik_panda.md, run of branch pan7)
+    Q = {tip: rng.uniform(arm0.lower, arm0.upper, (n, 7)) for tip in TIPS}
+    R = {tip: rng.uniform(arm0.lower, arm0.upper, (n, 7)) for tip in TIPS}
+    Ts = {tip: arm.fk_batch(Q[tip]) for tip, arm in arms.items()}
     near: dict[str, list[float]] = {tip: [] for tip in TIPS}
     lm: dict[str, list[float]] = {tip: [] for tip in TIPS}
     load0 = os.getloadavg()
     for i in range(n):
         for tip in TIPS:
             c0 = time.thread_time()
-            iks[tip].nearest(Ts[tip][i], R[i])
+            iks[tip].nearest(Ts[tip][i], R[tip][i])
             near[tip].append(time.thread_time() - c0)
             solver = lms[tip]
             if solver is not None:
                 c0 = time.thread_time()
-                solver[0](Ts[tip][i], R[i])
+                solver[0](Ts[tip][i], R[tip][i])
                 lm[tip].append(time.thread_time() - c0)
     return {
         "nearest": {tip: _median_us(v) for tip, v in near.items()},
@@ -300,8 +319,12 @@ def main(argv=None) -> None:
     parser.add_argument("--reference", type=int, default=50, help="poses compared with the NumPy reference")
     parser.add_argument("--singular", type=int, default=200, help="seeds per singular family and URDF")
     parser.add_argument("--interleaved", type=int, default=0, help="poses timed with the tips in turn")
+    parser.add_argument("--calls", type=int, default=0, help="only this many nearest calls (for callgrind)")
     parser.add_argument("--seed", type=int, default=2026)
     args = parser.parse_args(argv)
+    if args.calls:
+        run_calls(args.calls, args.seed)
+        return
     print(f"{os.cpu_count()} cores, shared; seed {args.seed}")
     for tip in TIPS:
         r = run_tip(tip, args)
