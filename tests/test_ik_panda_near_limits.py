@@ -201,7 +201,10 @@ def test_found_on_the_rounded_text(tmp_path, name):
     strict=True,
     reason="open: on pybullet's text, q2 and q3 1e-7 and 1e-6 inside their lower limits, q4 = -1e-5 "
     "(next to the elbow's continuum), q_ref = q + 1 rad in q3: nearest answers 1.568 from q_ref "
-    "against q's 1.0 (the kernels of main and of this branch alike); found by the slow strategy",
+    "against q's 1.0 (the kernels of main and of this branch alike; found by the slow strategy). "
+    "intervals() holds the 1.8e-7 rad window round q7 = 0.6790546 and the search restricted to it "
+    "answers 0.926; nearest's pruned scan leaves it out: q3 and q5 turn by 0.08 rad across it, "
+    "beyond the pruning bound's chord pad",
 )
 def test_q2_q3_at_lower_limits_next_to_the_elbow_continuum(tmp_path):
     """The answer of nearest is no farther from q_ref than q (to 1e-6, the tolerance at q4 = −1e-5)."""
