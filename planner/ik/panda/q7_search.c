@@ -89,11 +89,57 @@ static void flange(const double *prm, const double *T, Pose *P) {
     for (int i = 0; i < 3; i++) P->P7[i] = t[i] - dt * P->z7[i];
 }
 
-static double wrap(double x, double lo, double eps) {
+/* atan2(y, x) [rad] in [−π, π], within 2 ulp of the exact value (the tests hold it to libm's
+ * over a dense sample): one division, then the reduction and polynomial of fdlibm's atan
+ * (s_atan.c, Sun Microsystems: error below 1 ulp) on t = |y|/|x| written as a ratio of
+ * |y| and |x| (t < 7/16: t; < 11/16: (2t − 1)/(2 + t), atan(1/2) + that; < 19/16: (t − 1)/(t + 1),
+ * π/4 + that; < 39/16: (t − 3/2)/(1 + 3t/2), atan(3/2) + that; else −1/t, π/2 + that; each
+ * difference 2|y| − |x|, |y| − |x|, |y| − 3|x|/2 exact by Sterbenz's lemma on its range), then
+ * the quadrant: π − a for x < 0, the sign of y. |x| and |y| both tiny (huge) are scaled by 2^600
+ * (2^−600) first, exactly. Zeros and non-finite arguments go to libm's
+ * atan2 (its signed-zero and infinity cases). Fewer than half of libm's instructions (its atan2
+ * is correctly rounded, with a multi-precision fallback): benchmarks/ik_panda.md. */
+static inline __attribute__((always_inline)) double fast_atan2(double y, double x) {
+    static const double hi[4] = {4.63647609000806093515e-01, 7.85398163397448278999e-01,
+                                 9.82793723247329054082e-01, 1.57079632679489655800e+00};
+    static const double lo[4] = {2.26987774529616870924e-17, 3.06161699786838301793e-17,
+                                 1.39033110312309984516e-17, 6.12323399573676603587e-17};
+    static const double aT[11] = {3.33333333333329318027e-01,  -1.99999999998764832476e-01,
+                                  1.42857142725034663711e-01,  -1.11111104054623557880e-01,
+                                  9.09088713343650656196e-02,  -7.69187620504482999495e-02,
+                                  6.66107313738753120669e-02,  -5.83357013379057348645e-02,
+                                  4.97687799461593236017e-02,  -3.65315727442169155270e-02,
+                                  1.62858201153657823623e-02};
+    static const double PI_LO = 1.2246467991473531772e-16; /* π − PI */
+    double ax = fabs(x), ay = fabs(y);
+    if (!(ax < INFINITY && ay < INFINITY) || !(ax > 0.0 || ay > 0.0)) return atan2(y, x);
+    if (ax < 0x1p-900 && ay < 0x1p-900) ax *= 0x1p600, ay *= 0x1p600; /* exact: no subnormal products */
+    if (ax > 0x1p1000 || ay > 0x1p1000) ax *= 0x1p-600, ay *= 0x1p-600; /* no overflow in the ratio's terms */
+    int id;
+    double u;
+    if (ay < 0.4375 * ax) id = -1, u = ay / ax;
+    else if (ay < 0.6875 * ax) id = 0, u = (2.0 * ay - ax) / (2.0 * ax + ay);
+    else if (ay < 1.1875 * ax) id = 1, u = (ay - ax) / (ay + ax);
+    else if (ay < 2.4375 * ax) id = 2, u = (ay - 1.5 * ax) / (ax + 1.5 * ay);
+    else id = 3, u = -ax / ay;
+    double z = u * u, w = z * z;
+    double s1 = z * (aT[0] + w * (aT[2] + w * (aT[4] + w * (aT[6] + w * (aT[8] + w * aT[10])))));
+    double s2 = w * (aT[1] + w * (aT[3] + w * (aT[5] + w * (aT[7] + w * aT[9]))));
+    double a = id < 0 ? u - u * (s1 + s2) : hi[id] - ((u * (s1 + s2) - lo[id]) - u);
+    if (signbit(x)) a = PI - (a - PI_LO);
+    return copysign(a, y);
+}
+
+/* x moved by whole turns into [lo − eps, lo − eps + 2π). Within one turn of it (every angle of
+ * the closed form) one exact step: r − 2π for r ∈ [2π, 4π) (Sterbenz), r + 2π for r ∈ (−2π, 0),
+ * as fmod(r, 2π) (exact) and the + 2π after it give */
+static inline double wrap(double x, double lo, double eps) {
     double base = lo - eps, r = x - base;
-    if (r < 0.0 || r >= TWO_PI) {
-        r = fmod(r, TWO_PI);
+    if (r < 0.0) {
+        r = r > -TWO_PI ? r : fmod(r, TWO_PI);
         if (r < 0.0) r += TWO_PI;
+    } else if (r >= TWO_PI) {
+        r = r < 2.0 * TWO_PI ? r - TWO_PI : fmod(r, TWO_PI);
     }
     return base + r;
 }
@@ -192,10 +238,10 @@ static void plane_rows(const double *prm, const Pose *P, const Elbow *E, double 
         y4[i] = -col0[i] * E->s4 + col2[i] * E->c4;
         z4[i] = -m[i];
     }
-    double sin2 = sqrt(col2[0] * col2[0] + col2[1] * col2[1]), a2 = atan2(sin2, col2[2]);
-    double q5 = wrap(atan2(dot(x4, E->z6), dot(z4, E->z6)), lo[4], weps);
-    double q6 = wrap(atan2(dot(y4, E->x6), -dot(y4, P->z7)), lo[5], weps);
-    double a1 = atan2(col2[1], col2[0]), sig = atan2(col0[1] - m[0], col0[0] + m[1]);
+    double sin2 = sqrt(col2[0] * col2[0] + col2[1] * col2[1]), a2 = fast_atan2(sin2, col2[2]);
+    double q5 = wrap(fast_atan2(dot(x4, E->z6), dot(z4, E->z6)), lo[4], weps);
+    double q6 = wrap(fast_atan2(dot(y4, E->x6), -dot(y4, P->z7)), lo[5], weps);
+    double a1 = fast_atan2(col2[1], col2[0]), sig = fast_atan2(col0[1] - m[0], col0[0] + m[1]);
     for (int is = 0; is < 2; is++) {
         double *r = rows + 7 * is;
         double q1 = is == 0 ? a1 : (a1 > 0.0 ? a1 - PI : a1 + PI), q3 = sig - q1;
@@ -456,7 +502,7 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
                 y4[i] = -col0[i] * s4 + col2[i] * c4;
                 z4[i] = -m[i];
             }
-            double sin2 = sqrt(col2[0] * col2[0] + col2[1] * col2[1]), a2 = atan2(sin2, col2[2]);
+            double sin2 = sqrt(col2[0] * col2[0] + col2[1] * col2[1]), a2 = fast_atan2(sin2, col2[2]);
             double m_s[2];
             int stop_s[2], need = 0;
             for (int is = 0; is < 2; is++) {
@@ -475,17 +521,34 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
                     if (only < 0 || bb + is == only) M[bb + is] = m_s[is];
                 continue;
             }
-            double q6 = wrap(atan2(dot(y4, x6), -dot(y4, P->z7)), lo[5], weps);
-            double q5 = wrap(atan2(dot(x4, z6), dot(z4, z6)), lo[4], weps);
+            /* q6 and q5 are shared by the flips; with full = 0 an angle is computed only when a
+             * flip asked for goes on to it (not stopped before): on6 for q5, on5 for q1 and q3 */
+            double q6 = wrap(fast_atan2(dot(y4, x6), -dot(y4, P->z7)), lo[5], weps), t6 = jmargin(prm, 5, q6);
+            int on6 = full;
+            for (int is = 0; is < 2; is++) on6 |= (only < 0 || bb + is == only) && !stop_s[is] && !(t6 < skip);
+            double q5 = NAN, t5 = NAN, a1 = NAN, sig = NAN;
+            if (on6) {
+                q5 = wrap(fast_atan2(dot(x4, z6), dot(z4, z6)), lo[4], weps);
+                t5 = jmargin(prm, 4, q5);
+            }
+            int on5 = full || (on6 && !(t5 < skip));
             /* q1 = atan2(r23, r13), q3 = σ − q1 with σ = q1 + q3 = atan2(r21 − r12, r11 + r22):
              * exact at any q2 (closed_form.py, step 5) */
-            double a1 = atan2(col2[1], col2[0]), sig = atan2(col0[1] - m[0], col0[0] + m[1]);
-            double t6 = jmargin(prm, 5, q6), t5 = jmargin(prm, 4, q5);
+            if (on5) a1 = fast_atan2(col2[1], col2[0]), sig = fast_atan2(col0[1] - m[0], col0[0] + m[1]);
             for (int is = 0; is < 2; is++) {
                 int b = bb + is;
                 if (only >= 0 && b != only) continue;
                 double mm = m_s[is];
                 int st = stop_s[is];
+                if (!on5) { /* full = 0 and the flip stops at q6 or q5, or before: M_b < −skip, no row */
+                    const double t65[2] = {t6, t5};
+                    for (int k = 0; k < 2 && !st; k++) {
+                        mm = dmin(mm, t65[k]);
+                        st = t65[k] < skip;
+                    }
+                    M[b] = isnan(mm) ? -INFINITY : mm;
+                    continue;
+                }
                 double *qb = q + 7 * b;
                 double q1 = is == 0 ? a1 : (a1 > 0.0 ? a1 - PI : a1 + PI);
                 double q3 = sig - q1;
@@ -653,9 +716,15 @@ static int grid_values(const double *prm, const Pose *P, double a, double b, int
     } else {
         t[0] = a;
     }
-    memcpy(t + n, ev, (size_t)ne * sizeof(double));
+    for (int i = 1; i < ne; i++) { /* the events sorted (insertion: a few), then merged into the sorted grid */
+        double v = ev[i];
+        int j = i;
+        for (; j > 0 && ev[j - 1] > v; j--) ev[j] = ev[j - 1];
+        ev[j] = v;
+    }
+    for (int i = n - 1, j = ne - 1, out = n + ne - 1; j >= 0; out--) /* a grid value first among equals */
+        t[out] = i >= 0 && t[i] > ev[j] ? t[i--] : ev[j--];
     n += ne;
-    qsort(t, n, sizeof(double), cmp_double);
     int m = 0;
     for (int i = 0; i < n; i++)
         if (m == 0 || t[i] - t[m - 1] > prm[PRM_DISTINCT]) t[m++] = t[i]; /* intervals._DISTINCT */
@@ -697,25 +766,20 @@ static void turns(const Grid *g, double *d, double skip, const unsigned char *ex
 
 /* how far the joints of branch b turn over cell c (points c, c + 1) away from their rate on
  * the neighbouring cells whose far point is computed, [rad]: max_j |d_c − d_n h_c / h_n|
- * (h the cells' widths); without such a neighbour, max_j |d_c| */
-static double bend(const Grid *g, const double *d, int c, int b, double skip) {
-    double hc = g->t[c + 1] - g->t[c], out = 0.0;
+ * (h the cells' widths; rl = h_c / h_l and rr = h_c / h_r the cell's, used where h_n > 0);
+ * without such a neighbour, max_j |d_c| */
+static double bend(const Grid *g, const double *d, int c, int b, double skip, double rl, double rr) {
+    double out = 0.0;
     int left = c > 0 && g->M[8 * (c - 1) + b] >= skip, right = c + 2 < g->n && g->M[8 * (c + 2) + b] >= skip;
     const double *dc = d + 48 * c + 6 * b;
     if (!left && !right) {
         for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j]));
         return out;
     }
-    if (left) {
-        double hl = g->t[c] - g->t[c - 1];
-        if (hl > 0.0)
-            for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j] - dc[j - 48] * (hc / hl)));
-    }
-    if (right) {
-        double hr = g->t[c + 2] - g->t[c + 1];
-        if (hr > 0.0)
-            for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j] - dc[j + 48] * (hc / hr)));
-    }
+    if (left && g->t[c] - g->t[c - 1] > 0.0)
+        for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j] - dc[j - 48] * rl));
+    if (right && g->t[c + 2] - g->t[c + 1] > 0.0)
+        for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j] - dc[j + 48] * rr));
     return out;
 }
 
@@ -820,14 +884,20 @@ static double dist2(const double *x, const double *qr, const double *wt);
  * B->rows or later) */
 static void tighten(const double *prm, const Grid *g, Bound *B) {
     if (!B) return;
-    for (int i = 0; i < g->n; i++)
-        for (int b = 0; b < 8 && g->qi[i] >= B->rows; b++) {
+    const double *lo = prm + PRM_LO, *hi = prm + PRM_HI, *qr = B->qr, *wt = B->wt;
+    for (int i = 0; i < g->n; i++) {
+        if (g->qi[i] < B->rows) continue;
+        for (int b = 0; b < 8; b++) {
             if (!(g->M[8 * i + b] >= 0)) continue;
-            double x[7];
-            memcpy(x, g->q + 56 * g->qi[i] + 7 * b, sizeof(x));
-            clip_row(prm, x);
-            B->best = dmin(B->best, dist2(x, B->qr, B->wt));
+            const double *x = g->q + 56 * g->qi[i] + 7 * b;
+            double v = 0.0; /* dist2 of the clipped row */
+            for (int j = 0; j < 7; j++) {
+                double y = clamp(x[j], lo[j], hi[j]);
+                v += wt[j] * (y - qr[j]) * (y - qr[j]);
+            }
+            B->best = dmin(B->best, v);
         }
+    }
     B->rows = g->n;
 }
 
@@ -892,11 +962,13 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B) {
         for (int c = 0; c + 1 < n && okay; c++) {
             if (!exam[c]) continue;
             const double *M0 = g->M + 8 * c, *M1 = g->M + 8 * (c + 1);
-            double jump = 0.0;
+            double jump = 0.0, hc = g->t[c + 1] - g->t[c], hl = c > 0 ? g->t[c] - g->t[c - 1] : 0.0;
+            double hr = c + 2 < n ? g->t[c + 2] - g->t[c + 1] : 0.0;
+            double rl = hl > 0.0 ? hc / hl : 0.0, rr = hr > 0.0 ? hc / hr : 0.0; /* bend's, once per cell */
             for (int b = 0; b < 8; b++) {
                 int in0 = M0[b] >= skip, in1 = M1[b] >= skip;
                 double v = 0.0;
-                if (in0 && in1) v = bend(g, d, c, b, skip);
+                if (in0 && in1) v = bend(g, d, c, b, skip, rl, rr);
                 else if ((in0 || in1) && isfinite(M0[b]) && isfinite(M1[b])) v = fabs(M1[b] - M0[b]);
                 /* only a branch that can raise the cell's pieces is asked whether nearest prunes it */
                 if (v > jump && v > smooth && !pruned(prm, g, c, b, B)) jump = v;
@@ -951,11 +1023,20 @@ typedef struct {
 
 typedef double (*ObjectiveFn)(const Objective *o, double x);
 
+/* brent_min's report of a descent to one end of its bracket: after `after` steps, every one a
+ * golden section, one end of [a, b] not moved (the other moved): it stops there (*stopped = 2)
+ * with the bracket in (a, b) */
+typedef struct {
+    int after;
+    double a, b;
+} Descent;
+
 static double brent_min(ObjectiveFn f, const Objective *o, double a, double b, double xtol, int maxit,
-                        int (*stop)(const Objective *o, double fx), double *fmin, int *stopped) {
+                        int (*stop)(const Objective *o, double fx), double *fmin, int *stopped, Descent *run) {
     const double CGOLD = 0.3819660112501051; /* (3 − √5)/2 */
-    double x = a + CGOLD * (b - a), w = x, v = x, d = 0.0, e = 0.0;
+    double x = a + CGOLD * (b - a), w = x, v = x, d = 0.0, e = 0.0, a0 = a, b0 = b;
     double fx = f(o, x), fw = fx, fv = fx;
+    int golden_only = 1;
     *stopped = 0;
     if (stop && stop(o, fx)) {
         *stopped = 1;
@@ -963,6 +1044,11 @@ static double brent_min(ObjectiveFn f, const Objective *o, double a, double b, d
         return x;
     }
     for (int it = 0; it < maxit; it++) {
+        if (run && it == run->after && golden_only && (a == a0) != (b == b0)) { /* a descent to one end */
+            run->a = a, run->b = b;
+            *stopped = 2;
+            break;
+        }
         if (fx - o->lip * (b - a) > 0.0) break; /* f > 0 all over [a, b]: nothing to stop at */
         double xm = 0.5 * (a + b), tol1 = xtol, tol2 = 2.0 * tol1;
         if (fabs(x - xm) <= tol2 - 0.5 * (b - a)) break;
@@ -978,7 +1064,7 @@ static double brent_min(ObjectiveFn f, const Objective *o, double a, double b, d
                 d = p / q;
                 double u = x + d;
                 if (u - a < tol2 || b - u < tol2) d = copysign(tol1, xm - x);
-                golden = 0;
+                golden = golden_only = 0;
             }
         }
         if (golden) {
@@ -1024,7 +1110,7 @@ static int hidden_point(const double *prm, const Pose *P, double a, double b, in
     Objective o = {prm, P, br, sign, NULL, NULL, lip};
     double fmin;
     int stopped;
-    *x = brent_min(neg_margin, &o, a, b, prm[PRM_END_TOL], 100, margin_flips, &fmin, &stopped);
+    *x = brent_min(neg_margin, &o, a, b, prm[PRM_END_TOL], 100, margin_flips, &fmin, &stopped, NULL);
     return stopped;
 }
 
@@ -1105,16 +1191,16 @@ static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out, con
         for (int b = 0; b < 8; b++) {
             double ml = Ml[b], mc = Mc[b], mr = Mr[b];
             if (!(isfinite(ml) && isfinite(mc) && isfinite(mr))) continue;
-            /* how far M_b can get from mc within the window at the steeper of its slopes */
-            double reach = dmax(fabs(mc - ml) / hl, fabs(mc - mr) / hr) * dmax(hl, hr);
-            if (!(fabs(mc) <= 2.0 * reach)) continue;
-            double sign;
+            double sign; /* a local extremum of M_b of the other feasibility's side first (no division) */
             if (mc < 0 && mc >= ml && mc >= mr) sign = 1.0;
             else if (mc >= 0 && mc <= ml && mc <= mr) sign = -1.0;
             else continue;
+            /* how far M_b can get from mc within the window at the steeper of its slopes */
+            double slope = dmax(fabs(mc - ml) / hl, fabs(mc - mr) / hr);
+            if (!(fabs(mc) <= 2.0 * (slope * dmax(hl, hr)))) continue;
             if (B && (c == 0 || pruned(prm, g, c - 1, b, B)) && (c == m - 1 || pruned(prm, g, c, b, B))) continue;
             /* the search gives up where M_b, at HIDDEN_LIP × its steeper grid slope, cannot cross 0 */
-            double x, lip = HIDDEN_LIP * dmax(fabs(mc - ml) / hl, fabs(mc - mr) / hr);
+            double x, lip = HIDDEN_LIP * slope;
             if (hidden_point(prm, P, ta, tb, b, sign, lip, &x) && !vec_push(out, x)) return 0;
         }
     }
@@ -1652,14 +1738,39 @@ static double dist_objective(const Objective *o, double t) {
 }
 
 /* PandaIK._golden_min for one search: the minimizer of D_br on [a, b] (Brent's method; the
- * reference takes golden sections) */
+ * reference takes golden sections). A search whose first DESCENT_AFTER steps are golden
+ * sections moving towards one end E of the bracket (D falls towards E at every point, so far)
+ * goes on by probes x_k = E + (x − E)/10^k (x its best point) while D falls, to the tolerance:
+ * where a probe's D rises again the minimum lies between that probe and the point two before
+ * (the lowest between them), which Brent's method then searches to the tolerance; else the
+ * probe nearest E is the minimizer. Brent's golden sections would take ~40 steps down to E
+ * (most searches over a partial cell at an interval's end do: D falls to the end, itself a
+ * candidate); the probes take ~8 and find a turn at any scale above the tolerance: next to a
+ * reach end D − D(E) ≈ α√s + βs (s = |x − E|) turns at s = (α/2β)² and is below D(E) on
+ * s < 4 (α/2β)², which holds a probe or its neighbour. */
+#define DESCENT_AFTER 5
+#define DESCENT_RATIO 0.1
+
 static double golden_dist(const double *prm, const Pose *P, double a, double b, int br, const double *qr,
                           const double *wt) {
     Objective o = {prm, P, br, 1.0, qr, wt, INFINITY};
-    double fmin;
+    double fmin, xtol = dmin(prm[PRM_XTOL], 1e-6 * (b - a)); /* relative in the narrow cells round a shoulder event */
     int stopped;
-    /* relative to the bracket in the narrow cells around a shoulder event */
-    return brent_min(dist_objective, &o, a, b, dmin(prm[PRM_XTOL], 1e-6 * (b - a)), 100, NULL, &fmin, &stopped);
+    Descent run = {DESCENT_AFTER, a, b};
+    double x = brent_min(dist_objective, &o, a, b, xtol, 100, NULL, &fmin, &stopped, &run);
+    if (stopped != 2) return x;
+    double end = run.a == a ? a : b, far = run.a == a ? run.b : run.a, s = fabs(x - end), fx = fmin;
+    double sgn = x > end ? 1.0 : -1.0;
+    for (s *= DESCENT_RATIO; s >= xtol; s *= DESCENT_RATIO) {
+        double p = end + sgn * s, fp = dist_objective(&o, p);
+        if (fp <= fx) { /* still falling towards the end */
+            far = x, x = p, fx = fp;
+            continue;
+        }
+        double y = brent_min(dist_objective, &o, dmin(p, far), dmax(p, far), xtol, 100, NULL, &fmin, &stopped, NULL);
+        return fmin <= fx ? y : x;
+    }
+    return x;
 }
 
 typedef struct {
@@ -1849,14 +1960,14 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
         if (best.n == 0) {
             status = 1;
         } else {
-            status = 3; /* unless a candidate passes check_one, nearest first */
-            for (int k = best.n - 1; k >= 0; k--) {
+            status = 3; /* unless a candidate passes check_one, nearest first (q_out then the nearest) */
+            for (int k = 0; k < best.n && status == 3; k++) {
                 double x[7];
                 memcpy(x, best.c[k].q, sizeof(x));
                 clip_row(prm, x);
                 split_row(prm, &P, T, defect, x, qr, wt);
                 int ok = check_one(prm, T, x, defect);
-                if (ok || status == 3) {
+                if (ok || k == 0) {
                     memcpy(q_out, x, sizeof(x));
                     info[0] = best.c[k].br;
                     info[1] = best.c[k].t;
@@ -2007,6 +2118,11 @@ void panda_verify(const double *prm, int n, int k, const double *Ts, const doubl
         double defect = rotation_defect(Ts + 16 * i);
         for (int j = 0; j < k; j++) ok[k * i + j] = (unsigned char)check_one(prm, Ts + 16 * i, Q + 7 * (k * i + j), defect);
     }
+}
+
+/* fast_atan2 elementwise (for the tests): out (n) from y, x (n) */
+void panda_atan2(int n, const double *y, const double *x, double *out) {
+    for (int i = 0; i < n; i++) out[i] = fast_atan2(y[i], x[i]);
 }
 
 int panda_prm_size(void) { return PRM_SIZE; }
