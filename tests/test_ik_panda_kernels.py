@@ -51,7 +51,8 @@ def test_fast_atan2_at_and_across_its_reduction_thresholds(t):
         for sy in (1.0, -1.0):
             for scale in (1.0, 3.7e-200, 2.9e200):
                 x = np.full(ts.size, sx * scale)
-                y = sy * ts * scale
+                with np.errstate(over="ignore"):  # 1e300 × 2.9e200: y = ±inf, checked as such
+                    y = sy * ts * scale
                 assert _ulps(_fast_atan2(y, x), np.arctan2(y, x)).max() <= 2.0
 
 
