@@ -504,17 +504,8 @@ def test_nearest_and_intervals_next_to_the_limits(panda, case):
     check_near_limits(panda, case)
 
 
-@pytest.fixture
-def pybullet_open(panda, request):
-    """Mark the pybullet text's run of a slow family as a strict xfail: it draws the open case."""
-    if panda[1]:
-        reason = "open: draws test_q2_q3_at_lower_limits_next_to_the_elbow_continuum's pose"
-        request.applymarker(pytest.mark.xfail(strict=True, reason=reason))
-    return panda
-
-
 @pytest.mark.slow
 @SLOW
 @given(case=near_limit_seeds())
-def test_nearest_and_intervals_next_to_the_limits_many(pybullet_open, case):
-    check_near_limits(pybullet_open, case)
+def test_nearest_and_intervals_next_to_the_limits_many(panda, case):
+    check_near_limits(panda, case)
