@@ -155,12 +155,9 @@ KNOWN_MISSES = [
 ]  # fmt: skip
 
 
-@pytest.mark.xfail(
-    strict=True, reason="open: several joints and q_ref on their limits, stretched elbow, wrist aligned"
-)
 @pytest.mark.parametrize("case", range(len(KNOWN_MISSES)))
 def test_known_misses_on_limits(arms, case):
-    """Farther than known: nearest 4.350 from q_ref, q at 3.961."""
+    """No farther than q: nearest was 4.350 from q_ref, q at 3.961, before the held-bound candidates."""
     _check(arms, KNOWN_MISSES[case])
 
 
@@ -183,9 +180,8 @@ ALIGNED_NOT_STRETCHED = [
 ]  # fmt: skip
 
 
-@pytest.mark.xfail(strict=True, reason="open: other_srs, shoulder aligned with a joint on its limit")
 @pytest.mark.parametrize("case", range(len(ALIGNED_NOT_STRETCHED)))
 def test_aligned_not_stretched_known_misses(arms, case):
-    """nearest(fk(q), q_ref) no farther from q_ref than q: open (issue 18 family 2 on other_srs)."""
+    """nearest(fk(q), q_ref) no farther from q_ref than q: axes 1, 3, 5 on one line (θ4 = 0 there)."""
     digits, q, q_ref = ALIGNED_NOT_STRETCHED[case]
     assert_no_farther_than_q(*arms(digits), q, q_ref)

@@ -27,7 +27,7 @@ from planner._checks import (
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.interval_sets import merge_intervals
 from planner.ik.polish import Polisher
-from planner.ik.srs import corner, family, search
+from planner.ik.srs import corner, family, lines, search
 from planner.ik.srs.arm_angle import BRANCHES, TAU_MARGIN, ArmAngleForm, rotation
 from planner.ik.srs.intervals import LIMIT_TOL, assemble, feasible_cells
 from planner.ik.srs.native import compiled_for
@@ -62,6 +62,9 @@ _ELBOW_DECADE = 0.1  # ... (the ratio of consecutive samples)
 _CORNER_SETTLED = 4  # _with_corner settles at most this many of its nearest rows that fail the check
 _REF_PATIENCE = 20  # _multistart's Newton from q_ref: iterations without halving the error before it stops
 _SETTLE_PATIENCE = 200  # _settled's last Newton from a seed: iterations without halving the error
+_LINE_SAMPLES = 16  # _with_lines seeds from the closed form's rows at this many ψ over the circle ...
+_LINE_SETTLED = 8  # ... and settles at most this many of its nearest seeds
+_BOUND_SEEDS = 4  # _with_bounds finishes at most this many candidates with joints held on their bounds
 
 
 class SrsIK:
@@ -116,6 +119,8 @@ class SrsIK:
             for a in (0.0, math.pi)
             for b in (0.0, math.pi)
         }
+        # three or four odd axes on one line away from the chains (lines.py): their families
+        self._lines = lines.lines(arm, self.form, self.lower, self.upper, skip=[c.q for c in self._chains])
         self._inexact = params.misfit > _EXACT
         self._near = (math.inf, math.inf)  # set by _closed_nearest
         lo, hi = 2.0 * (self.form._K0 - self.form._rho4), 2.0 * (self.form._K0 + self.form._rho4)
@@ -383,6 +388,10 @@ class SrsIK:
         found = self._descended(T, ref, w, first)
         if self._near[0] <= search.FAMILY_GAP:
             found = self._with_families(T, ref, w, found)
+        if self._lines and self._near[0] <= search.REFINE_GAP:  # a triple within ~0.1 rad of aligned
+            found = self._with_lines(T, ref, w, found)
+        if min(self._near) <= search.FAMILY_GAP:
+            found = self._with_bounds(T, ref, w, found)
         if self._near[1] <= search.FAMILY_GAP:
             if self._near[0] <= search.FAMILY_GAP:  # and a triple near aligned: the corner
                 found = self._with_corner(T, ref, w, found)
@@ -480,6 +489,87 @@ class SrsIK:
             return found
         psi, b = self.arm_angle(kept)
         return kept, b, psi
+
+    def _with_lines(self, T, ref, w, found):
+        """(q, b, ψ): ``found`` or, when nearer ref, a solution settled from a line family's member.
+
+        For every line of :func:`planner.ik.srs.lines.lines` (three or four odd axes on one
+        line) whose family the pose is near (:func:`planner.ik.srs.lines.near`), the seeds of
+        :func:`planner.ik.srs.lines.seeds` from the closed form's rows at :data:`_LINE_SAMPLES`
+        arm angles over the circle (every branch) and ``found``; the nearest
+        :data:`_LINE_SETTLED` seeds nearer ref than ``found`` are settled on the arm's FK
+        (:meth:`_settled`), the nearest that passes replacing ``found``.
+        """
+        near = lines.near(self._lines, self.form, T)
+        if not near:
+            return found
+        ps = self.form.setup(T[None])
+        if not ps.exists[0]:
+            return found
+        psi = -math.pi + (2.0 * math.pi / _LINE_SAMPLES) * np.arange(_LINE_SAMPLES)
+        rows = self.form.angles(ps, psi[None], lower=self.lower, upper=self.upper)[0].reshape(-1, 7)
+        rows = np.concatenate([rows, found[0][None]])
+        made = [lines.seeds(line, rows, self.lower, self.upper, ref, w) for line in near]
+        S = np.concatenate([m[0] for m in made])
+        H = np.concatenate([m[1] for m in made])
+        best = float(w @ (found[0] - ref) ** 2)
+        kept, tried = None, 0
+        d = (w * (S - ref) ** 2).sum(-1)
+        for j in np.argsort(d):
+            if not d[j] < best or tried >= _LINE_SETTLED:
+                break
+            tried += 1
+            seed = S[j]
+            if H[j].any():  # a member on a bound: the other joints solved with it held there first
+                seed, _ = self._polisher.finish(T, seed, held=H[j])
+            p = self._settled(T, seed, ref, w)
+            if p is not None and float(w @ (p - ref) ** 2) < best:
+                kept, best = p, float(w @ (p - ref) ** 2)
+        if kept is None:
+            return found
+        psi_k, b = self.arm_angle(kept)
+        return kept, b, psi_k
+
+    def _with_bounds(self, T, ref, w, found):
+        """(q, b, ψ): ``found`` or, when nearer ref, a candidate finished with its joints on their bounds.
+
+        Near a singular configuration the closed form's rows are within the limits only to
+        the pose's widening (τ near the stretched elbow): a row a joint of which is beyond its
+        bound by that much misses the pose once clipped, and the Newton polish within the box
+        stalls there. Where the solutions meet a bound (a corner of the box: one or more
+        joints on their limits) the limit itself is the candidate: the joints on or beyond
+        their bounds held there, the others solved by :meth:`Polisher.finish` (Gauss–Newton),
+        the result settled by :meth:`_settled` (which keeps it only when it passes). The
+        candidates: the rows at the ends of the feasible arm-angle intervals (where a joint
+        meets its bound), nearer ref than ``found``, nearest first, at most
+        :data:`_BOUND_SEEDS` of them.
+        """
+        ps = self.form.setup(T[None])
+        if not ps.exists[0]:
+            return found
+        ends = [(b, x) for b, ivs in enumerate(self.branch_intervals(T)) for iv in ivs for x in iv]
+        if not ends:
+            return found
+        at = self.form.angles(ps, np.array([[x for _, x in ends]]), lower=self.lower, upper=self.upper)[0]
+        Q = at[np.arange(len(ends)), [b for b, _ in ends]]
+        d = (w * (Q - ref) ** 2).sum(-1)
+        best = float(w @ (found[0] - ref) ** 2)
+        kept, tried = None, 0
+        for j in np.argsort(d):
+            if not d[j] < best or tried >= _BOUND_SEEDS:
+                break
+            held = (Q[j] <= self.lower) | (Q[j] >= self.upper)
+            if not held.any() or not np.isfinite(Q[j]).all():
+                continue
+            tried += 1
+            p, _ = self._polisher.finish(T, Q[j], held=held)
+            p = self._settled(T, p, ref, w)
+            if p is not None and float(w @ (p - ref) ** 2) < best:
+                kept, best = p, float(w @ (p - ref) ** 2)
+        if kept is None:
+            return found
+        psi_k, b = self.arm_angle(kept)
+        return kept, b, psi_k
 
     def _settled(self, T, seed, ref, w) -> np.ndarray | None:
         """Return ``seed`` polished onto T (Newton, else Gauss–Newton) and descended toward ref, or None.
@@ -580,6 +670,8 @@ class SrsIK:
         polished = []
         for seed in seeds[d_seed < reach]:
             p, err = self._polisher.polish(T, seed)
+            if not err <= _FAMILY_TOL:  # stalled at a singular root (three axes on a line)
+                p, err = self._polisher.finish(T, p)
             if err <= _FAMILY_TOL:
                 polished.append(p)
         if not polished:
