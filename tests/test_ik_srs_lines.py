@@ -17,7 +17,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_ik_srs import other_srs
-from test_ik_srs_rounded import in_limits, pose_error, slack
+from test_ik_srs_rounded import assert_no_farther_than_q, in_limits, pose_error, slack
 
 import planner as pl
 from planner.ik.srs import SrsIK
@@ -186,3 +186,16 @@ def test_nearest_on_line_families(case):
 def test_nearest_on_line_families_slow(case):
     """The same family, 200 draws."""
     _check(case)
+
+
+def test_pair_family_off_the_line():
+    """θ2 exactly aligned, θ4 = −1e-8 off other_srs's line θ4* = 0: the pose is in the θ1 + θ3 family.
+
+    Found by test_nearest_on_line_families: the closed form's rows there carry θ2 ~1e-8 of
+    rounding and reproduce the pose to 2.7e-9 only; nearest answered 0.913 from q_ref with
+    q at 0.794. The line's seeds with θ2 held at 0 finish onto the family through q.
+    """
+    arm, ik = _arm("other")
+    q = np.array([0.875, 0.0, 0.3, -1e-8, -0.3, 0.1, -0.25])
+    q_ref = np.array([0.575, -0.3, 0.0, -0.3, 0.0, -0.2, -0.55])
+    assert_no_farther_than_q(arm, ik, q, q_ref)

@@ -201,12 +201,16 @@ def seeds(line: Line, rows, lower, upper, ref, w) -> tuple[np.ndarray, np.ndarra
     distinct sum s (to 1e-3 rad; at most :data:`_ROWS` sums), :func:`plane_members` of it in
     the box and, per joint j ∈ J and bound b_j, in the box with θ_j = b_j (the family's
     members on that bound: where the pose is only near the family its solutions are a
-    curve, which meets the bound at such a point). Returns the seeds (M, 7) [rad] and which
-    joints each holds on a bound (M, 7) bool. Not yet solutions: each reproduces the pose
-    to about the row's gap.
+    curve, which meets the bound at such a point); each of these also with the line's aligned
+    middle joints (θ2 and/or θ6) exactly at θ*'s and held (the pair's family, a branch of
+    solutions where the pose is in it exactly but θ4 is off θ4*: the rows' θ_mid, ~1e-8 off
+    there, are rounding). Returns the seeds (M, 7) [rad] and which joints each holds (on a
+    bound, or aligned) (M, 7) bool. Not yet solutions: each reproduces the pose to about
+    the row's gap.
     """
     rows = np.asarray(rows, dtype=float).reshape(-1, 7)
     F, J = list(line.fixed), list(line.joints)
+    aligned = [j for j in F if j != 3]
     gap = np.abs(np.remainder(rows[:, F] - line.q[F] + math.pi, _TWO_PI) - math.pi).max(axis=1)
     keep = np.isfinite(rows).all(axis=1) & (gap <= _SEED_GAP)
     rows, gap = rows[keep], gap[keep]
@@ -231,6 +235,13 @@ def seeds(line: Line, rows, lower, upper, ref, w) -> tuple[np.ndarray, np.ndarra
                 mask[:, pin] = True
             out.append(M)
             held.append(mask)
+            # and with the aligned middle joints exactly at θ*'s, held: where the pose is
+            # exactly in that pair's family (θ2 or θ6 at φ) but not the line's (θ4 off θ4*),
+            # the pair's family is a branch of solutions the row's rounded θ_mid misses
+            A = M.copy()
+            A[:, aligned] = line.q[aligned]
+            out.append(A)
+            held.append(mask | np.isin(np.arange(7), aligned))
     S, H = np.concatenate(out), np.concatenate(held)
     order = np.argsort((w * (S - ref) ** 2).sum(-1))
     return S[order], H[order]
