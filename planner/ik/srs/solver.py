@@ -375,7 +375,9 @@ class SrsIK:
         :meth:`_refined`; on such an arm, where the pose comes within ~1e-3 rad of aligned
         axes (the closed form's ranking of candidates is then unreliable by the misfit over
         the distance to the singularity), the descent from each of the best distinct
-        candidates, the nearest result kept (:meth:`_multistart`).
+        candidates, the nearest result kept (:meth:`_multistart`). Then, nearer ref when they
+        pass, the candidates of the families, lines, bounds (near singular poses; the bounds
+        also always on a misfit arm), corner and chains searches below.
         """
         try:
             first = self._closed_nearest(T, ref, w, window=window)
@@ -390,7 +392,7 @@ class SrsIK:
             found = self._with_families(T, ref, w, found)
         if self._lines and self._near[0] <= search.REFINE_GAP:  # a triple within ~0.1 rad of aligned
             found = self._with_lines(T, ref, w, found)
-        if min(self._near) <= search.FAMILY_GAP:
+        if min(self._near) <= search.FAMILY_GAP or self._inexact:
             found = self._with_bounds(T, ref, w, found)
         if self._near[1] <= search.FAMILY_GAP:
             if self._near[0] <= search.FAMILY_GAP:  # and a triple near aligned: the corner
@@ -542,7 +544,10 @@ class SrsIK:
         the result settled by :meth:`_settled` (which keeps it only when it passes). The
         candidates: the rows at the ends of the feasible arm-angle intervals (where a joint
         meets its bound), nearer ref than ``found``, nearest first, at most
-        :data:`_BOUND_SEEDS` of them.
+        :data:`_BOUND_SEEDS` of them. On an arm that is SRS only to a misfit this runs at every
+        pose: the ideal arm's rows at a corner of two limits can lie beyond both (seen: 8.6e-10
+        at q's arm angle, 5.4e-8 at the interval's end, misfit 1.3e-10), leaving the search no
+        candidate near it.
         """
         ps = self.form.setup(T[None])
         if not ps.exists[0]:
@@ -655,7 +660,10 @@ class SrsIK:
 
         The seeds of :func:`planner.ik.srs.family.members` (the member nearest ref of every
         family θ_i + σ θ_k = s the pose comes within FAMILY_GAP of) are each polished by
-        Newton on the arm's own FK (:meth:`Polisher.polish`) and kept only when ‖e‖ ≤ 1e-12
+        Newton on the arm's own FK (:meth:`Polisher.polish`), where that stalls finished by
+        Gauss–Newton (:meth:`Polisher.finish`), and where that stalls too (a near family, ε =
+        |sin(θ_mid − φ)| ~1e-7: the solutions sweep it over ~ε of arm angle) finished with the
+        aligned middle angles held at the seed's, then freed; each kept only when ‖e‖ ≤ 1e-12
         and :meth:`_passes` holds (within the limits, the pose reproduced); the nearest kept
         one, descended by :meth:`_refined`, replaces ``found`` when nearer in the weighted norm.
         Seeds farther from ref than ``found`` by more than :data:`_SEED_REACH` are not polished.
@@ -672,6 +680,9 @@ class SrsIK:
             p, err = self._polisher.polish(T, seed)
             if not err <= _FAMILY_TOL:  # stalled at a singular root (three axes on a line)
                 p, err = self._polisher.finish(T, p)
+            if not err <= _FAMILY_TOL:  # stalled on the near family: its middle angles held, then freed
+                p, err = self._polisher.finish(T, seed, held=self._aligned_middles(seed))
+                p, err = self._polisher.finish(T, p)
             if err <= _FAMILY_TOL:
                 polished.append(p)
         if not polished:
@@ -686,6 +697,13 @@ class SrsIK:
         q = q if p is None else p
         psi, b = self.arm_angle(q)
         return q, b, psi
+
+    def _aligned_middles(self, q: np.ndarray) -> np.ndarray:
+        """Return (7,) bool: θ2 and/or θ6 where q's triple is aligned to |sin(θ_mid − φ)| ≤ ALIGNED_SIN."""
+        held = np.zeros(7, dtype=bool)
+        for t, j in enumerate((1, 5)):
+            held[j] = abs(math.sin(q[j] - self.form.phi[t])) <= family.ALIGNED_SIN
+        return held
 
     def _refined(self, T, q, ref, w) -> np.ndarray | None:
         """Return q polished and descended toward ref on the arm's FK, or None when that is no nearer.
