@@ -39,7 +39,7 @@ import numpy as np
 from planner.ik.srs.arm_angle import rotation
 from planner.ik.srs.search import FAMILY_GAP, extremes, family_member
 
-__all__ = ["ALIGNED_SIN", "Chain", "chain_members", "chains", "members"]
+__all__ = ["ALIGNED_SIN", "Chain", "chain_members", "chains", "members", "plane_members"]
 
 #: |sin(θ_mid − φ)| at or below this: the triple is taken as aligned (1 − |cos| ≤ FAMILY_GAP)
 ALIGNED_SIN = math.sqrt(2.0 * FAMILY_GAP)
@@ -240,33 +240,48 @@ def chain_members(chain: Chain, T, lower, upper, ref, w) -> np.ndarray:
     )
     if not miss <= _CHAIN_SEED:
         return np.zeros((0, 7))
-    sig = chain.signs
-    lo, hi, r = lower[_ODD], upper[_ODD], ref[_ODD]
-    wj = np.maximum(w[_ODD], 1e-9 * max(float(np.max(w[_ODD])), 1.0))
+    base = chain.q.copy()  # θ* (odd angles 0) with Σ σ_j θ_j = s
+    base[_ODD[0]] = chain.signs[0] * s
+    return plane_members(base, _ODD, chain.signs, lower, upper, ref, w)
+
+
+def plane_members(q, joints, signs, lower, upper, ref, w) -> np.ndarray:
+    """Return q with J's angles at the members nearest ref of Σ σ_j θ_j = s (mod 2π): (M, 7).
+
+    s = Σ_{j∈J} σ_j q_j; one row per shift c = s + 2πm within the box's range of the sum,
+    θ_j = clip(r_j + λ σ_j / w_j) with λ the root of Σ σ_j θ_j(λ) = c by bisection (weights
+    w, a zero weight taken as 1e-9 of the largest, at least 1e-9). Every row is the weighted
+    projection of ref onto that hyperplane within the box [rad].
+    """
+    J = list(joints)
+    sig = np.asarray(signs, dtype=float)
+    lo, hi, r = lower[J], upper[J], ref[J]
+    wj = np.maximum(w[J], 1e-9 * max(float(np.max(w[J])), 1.0))
+    s = float(sig @ q[J])
     least = float(np.where(sig > 0, lo, -hi).sum())  # the range of Σ σ_j θ_j over the box
     most = float(np.where(sig > 0, hi, -lo).sum())
     out = []
-    for m in range(math.ceil((least - s) / (2 * math.pi)), math.floor((most - s) / (2 * math.pi)) + 1):
-        c = s + 2 * math.pi * m
+    for m in range(math.ceil((least - s) / _TWO_PI), math.floor((most - s) / _TWO_PI) + 1):
+        c = s + _TWO_PI * m
         a, b = -1.0, 1.0  # bracket λ: Σ σ_j clip(r_j + λ σ_j / w_j) is nondecreasing in λ
-        while _odd_sum(a, r, sig, wj, lo, hi) > c:
+        while _sum(a, r, sig, wj, lo, hi) > c:
             a *= 2.0
-        while _odd_sum(b, r, sig, wj, lo, hi) < c:
+        while _sum(b, r, sig, wj, lo, hi) < c:
             b *= 2.0
         for _ in range(200):
             mid = 0.5 * (a + b)
             if mid in (a, b):
                 break
-            if _odd_sum(mid, r, sig, wj, lo, hi) < c:
+            if _sum(mid, r, sig, wj, lo, hi) < c:
                 a = mid
             else:
                 b = mid
-        q = chain.q.copy()
-        q[_ODD] = np.clip(r + 0.5 * (a + b) * sig / wj, lo, hi)
-        out.append(q)
+        row = np.array(q, dtype=float)
+        row[J] = np.clip(r + 0.5 * (a + b) * sig / wj, lo, hi)
+        out.append(row)
     return np.array(out).reshape(-1, 7)
 
 
-def _odd_sum(lam: float, r, sig, wj, lo, hi) -> float:
+def _sum(lam: float, r, sig, wj, lo, hi) -> float:
     """Σ σ_j clip(r_j + λ σ_j / w_j, lo_j, hi_j) [rad]."""
     return float(sig @ np.clip(r + lam * sig / wj, lo, hi))

@@ -16,7 +16,8 @@ projection of r onto the hyperplane Σ σ_j θ_j = s + 2πm:
 
     θ_j = clip(r_j + λ σ_j / w_j, lo_j, hi_j),   λ the root of the monotone Σ σ_j θ_j(λ) = c,
 
-one member per shift m within the box's range of the sum (:func:`plane_members`). Where a
+one member per shift m within the box's range of the sum
+(:func:`planner.ik.srs.family.plane_members`). Where a
 joint of J is on its bound, the family's nearest member moves the others along the plane,
 which a search over ψ at fixed θ_i + σ θ_k (one aligned pair) does not reach.
 
@@ -36,9 +37,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.ik.srs.family import _boxed, _lines_at
+from planner.ik.srs.family import _boxed, _lines_at, plane_members
 
-__all__ = ["NEAR", "Line", "lines", "near", "plane_members", "seeds"]
+__all__ = ["NEAR", "Line", "lines", "near", "seeds"]
 
 NEAR = 1e-2  # m: a pose this near a line's family (W and S as θ* puts them) gives seeds
 _LINE_TOL = 1e-6  # rad and m: axes this near one line at θ* make a line
@@ -151,54 +152,12 @@ def near(found: list[Line], form, T) -> list[Line]:
     return out
 
 
-def plane_members(q, joints, signs, lower, upper, ref, w) -> np.ndarray:
-    """Return q with J's angles at the members nearest ref of Σ σ_j θ_j = s (mod 2π): (M, 7).
-
-    s = Σ_{j∈J} σ_j q_j; one row per shift c = s + 2πm within the box's range of the sum,
-    θ_j = clip(r_j + λ σ_j / w_j) with λ the root of Σ σ_j θ_j(λ) = c by bisection (weights
-    w, a zero weight taken as 1e-9 of the largest, at least 1e-9). Every row is the weighted
-    projection of ref onto that hyperplane within the box [rad].
-    """
-    J = list(joints)
-    sig = np.asarray(signs, dtype=float)
-    lo, hi, r = lower[J], upper[J], ref[J]
-    wj = np.maximum(w[J], 1e-9 * max(float(np.max(w[J])), 1.0))
-    s = float(sig @ q[J])
-    least = float(np.where(sig > 0, lo, -hi).sum())  # the range of Σ σ_j θ_j over the box
-    most = float(np.where(sig > 0, hi, -lo).sum())
-    out = []
-    for m in range(math.ceil((least - s) / _TWO_PI), math.floor((most - s) / _TWO_PI) + 1):
-        c = s + _TWO_PI * m
-        a, b = -1.0, 1.0  # bracket λ: Σ σ_j clip(r_j + λ σ_j / w_j) is nondecreasing in λ
-        while _sum(a, r, sig, wj, lo, hi) > c:
-            a *= 2.0
-        while _sum(b, r, sig, wj, lo, hi) < c:
-            b *= 2.0
-        for _ in range(200):
-            mid = 0.5 * (a + b)
-            if mid in (a, b):
-                break
-            if _sum(mid, r, sig, wj, lo, hi) < c:
-                a = mid
-            else:
-                b = mid
-        row = np.array(q, dtype=float)
-        row[J] = np.clip(r + 0.5 * (a + b) * sig / wj, lo, hi)
-        out.append(row)
-    return np.array(out).reshape(-1, 7)
-
-
-def _sum(lam: float, r, sig, wj, lo, hi) -> float:
-    """Σ σ_j clip(r_j + λ σ_j / w_j, lo_j, hi_j) [rad]."""
-    return float(sig @ np.clip(r + lam * sig / wj, lo, hi))
-
-
 def seeds(line: Line, rows, lower, upper, ref, w) -> tuple[np.ndarray, np.ndarray]:
     """Return the family members nearest ref seeded from closed-form rows, nearest first.
 
     ``rows`` (k, 7) solutions (or near solutions) of the pose; of the rows whose joints
     ``line.fixed`` are within 1e-2 rad of θ*'s (mod 2π), the one of least such gap per
-    distinct sum s (to 1e-3 rad; at most :data:`_ROWS` sums), :func:`plane_members` of it in
+    distinct sum s (to 1e-3 rad; at most :data:`_ROWS` sums), ``family.plane_members`` of it in
     the box and, per joint j ∈ J and bound b_j, in the box with θ_j = b_j (the family's
     members on that bound: where the pose is only near the family its solutions are a
     curve, which meets the bound at such a point); each of these also with the line's aligned

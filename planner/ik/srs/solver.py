@@ -514,23 +514,7 @@ class SrsIK:
         made = [lines.seeds(line, rows, self.lower, self.upper, ref, w) for line in near]
         S = np.concatenate([m[0] for m in made])
         H = np.concatenate([m[1] for m in made])
-        best = float(w @ (found[0] - ref) ** 2)
-        kept, tried = None, 0
-        d = (w * (S - ref) ** 2).sum(-1)
-        for j in np.argsort(d):
-            if not d[j] < best or tried >= _LINE_SETTLED:
-                break
-            tried += 1
-            seed = S[j]
-            if H[j].any():  # a member on a bound: the other joints solved with it held there first
-                seed, _ = self._polisher.finish(T, seed, held=H[j])
-            p = self._settled(T, seed, ref, w)
-            if p is not None and float(w @ (p - ref) ** 2) < best:
-                kept, best = p, float(w @ (p - ref) ** 2)
-        if kept is None:
-            return found
-        psi_k, b = self.arm_angle(kept)
-        return kept, b, psi_k
+        return self._held_nearest(T, ref, w, found, S, H, _LINE_SETTLED)
 
     def _with_bounds(self, T, ref, w, found):
         """(q, b, ψ): ``found`` or, when nearer ref, a candidate finished with its joints on their bounds.
@@ -557,18 +541,28 @@ class SrsIK:
             return found
         at = self.form.angles(ps, np.array([[x for _, x in ends]]), lower=self.lower, upper=self.upper)[0]
         Q = at[np.arange(len(ends)), [b for b, _ in ends]]
-        d = (w * (Q - ref) ** 2).sum(-1)
+        H = (Q <= self.lower) | (Q >= self.upper)
+        use = H.any(axis=1) & np.isfinite(Q).all(axis=1)
+        return self._held_nearest(T, ref, w, found, Q[use], H[use], _BOUND_SEEDS)
+
+    def _held_nearest(self, T, ref, w, found, S, H, most: int):
+        """(q, b, ψ): ``found`` or, when nearer ref, the nearest of the seeds S (M, 7) settled.
+
+        The seeds nearer ref than ``found`` in the weighted norm, nearest first, at most
+        ``most`` of them: each with its joints H (M, 7) bool held (a bound, an aligned middle
+        angle) solved by :meth:`Polisher.finish` first, then :meth:`_settled`; the nearest
+        that passes replaces ``found``.
+        """
         best = float(w @ (found[0] - ref) ** 2)
-        kept, tried = None, 0
-        for j in np.argsort(d):
-            if not d[j] < best or tried >= _BOUND_SEEDS:
+        kept = None
+        d = (w * (S - ref) ** 2).sum(-1)
+        for j in np.argsort(d)[:most]:
+            if not d[j] < best:
                 break
-            held = (Q[j] <= self.lower) | (Q[j] >= self.upper)
-            if not held.any() or not np.isfinite(Q[j]).all():
-                continue
-            tried += 1
-            p, _ = self._polisher.finish(T, Q[j], held=held)
-            p = self._settled(T, p, ref, w)
+            seed = S[j]
+            if H[j].any():
+                seed, _ = self._polisher.finish(T, seed, held=H[j])
+            p = self._settled(T, seed, ref, w)
             if p is not None and float(w @ (p - ref) ** 2) < best:
                 kept, best = p, float(w @ (p - ref) ** 2)
         if kept is None:
