@@ -78,6 +78,19 @@ def test_corner_nearest_is_no_farther_than_the_known_solutions_200(arms, case): 
     _check(arms, case)
 
 
+def test_both_pairs_exact_elbow_off_the_chain(arms):  # noqa: F811 (the fixture)
+    """θ2 = θ6 = 0 exactly, θ4 = −1e-8 from stretched, q_ref on its lower limits (nominal iiwa).
+
+    Found by the 200-example run: every closed-form candidate failed its check, and of the
+    rescue's seeds the chain members (θ4 exactly stretched) settled 4.449 from q_ref, where the
+    exact pair members reach 4.374. The chain members are now also finished with θ2 and θ6
+    held aligned (θ4 free), which puts them on the pair families before the descent.
+    """
+    case = (None, [0.25041719231875265, 0.0, 0.1593371213249211, 0.0, 0.75, 0.0, 0.0078125],
+            (0.0, -1e-08, 0.0), [0.125, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0])  # fmt: skip
+    _check(arms, case)
+
+
 @derandomized(6)
 @given(corner_cases(), st.floats(-math.pi, math.pi))
 def test_corner_rows_reproduce_the_pose(arms, case, s):  # noqa: F811 (the fixture)

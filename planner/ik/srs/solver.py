@@ -596,7 +596,10 @@ class SrsIK:
         resolves that family to its rounding only. Each member nearest ref is settled on the
         arm's FK (:meth:`_settled`); the nearest one that passes replaces ``found`` when nearer
         in the weighted norm (``found`` None: any that passes). Where some member is near the
-        pose, ref itself (clipped into the limits) is settled likewise, as one more seed.
+        pose, ref itself (clipped into the limits) is settled likewise, as one more seed. Each
+        member is also settled after Gauss–Newton with θ2 and θ6 held aligned (θ4 free): where
+        both pairs are exactly aligned but θ4 is off stretched (−1e-8) the pose is on the pair
+        families, not the chain's, and the member, left at ~1e-9 by Newton, reaches them so.
         """
         best = math.inf if found is None else float(w @ (found[0] - ref) ** 2)
         kept = None
@@ -605,9 +608,14 @@ class SrsIK:
             seeds.append(np.clip(ref, self.lower, self.upper)[None])
         for members in seeds:
             for seed in members:
-                p = self._settled(T, seed, ref, w)
-                if p is not None and float(w @ (p - ref) ** 2) < best:
-                    kept, best = p, float(w @ (p - ref) ** 2)
+                tries = [seed]
+                held = self._aligned_middles(seed)
+                if held.any():  # and with θ2, θ6 held aligned: the pair families off the chain's θ4
+                    tries.append(self._polisher.finish(T, seed, held=held)[0])
+                for x in tries:
+                    p = self._settled(T, x, ref, w)
+                    if p is not None and float(w @ (p - ref) ** 2) < best:
+                        kept, best = p, float(w @ (p - ref) ** 2)
         if kept is None:
             return found
         psi, b = self.arm_angle(kept)
