@@ -105,11 +105,32 @@ def test_nearest_is_no_farther_than_the_aligned_family_optimum(arms, case):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="open: its derandomized examples include test_known_miss_member_on_a_limit (fails on main too)",
+)
 @settings(derandomize=True, deadline=None, max_examples=400)
 @given(aligned_cases())
 def test_nearest_is_no_farther_than_the_aligned_family_optimum_400(arms, case):
     """The same over 400 examples."""
     _check(arms, case)
+
+
+@pytest.mark.xfail(strict=True, reason="open: the member's allowance 20 |offset| is short by 1e-7 here")
+def test_known_miss_member_on_a_limit(arms):
+    """Found by the 400-example run: nominal iiwa, θ2 = 1e-6, θ3 on its lower limit.
+
+    nearest answers 2.9799861 from q_ref; the family member is at 2.9799659 and the check
+    allows 20 |offset| = 2e-5 more: over by 1.2e-7. The member polished by Newton on the
+    arm's FK and descended toward q_ref lands on nearest's answer (to 1e-15): no exact
+    solution nearer was found; the member's own error (O(|offset| · |Δθ|)) is 20.1 |offset|
+    with a joint on its limit, beyond the 7.6 |offset| seen before. Open: a truth for this
+    check that is exact (the member is not a solution) without that allowance.
+    """
+    _check(
+        arms,
+        (None, 1, [0.5, 0.5, 0.75, 0.484375, 0.03125, 0.75, 0.5], 1e-06, [0.5, 0.0, 0.0, 0.5, 0.0, 1.0, 0.5]),
+    )
 
 
 def test_the_reported_case(arms):

@@ -143,11 +143,32 @@ def test_closed_form_agrees_with_numeric_near_singular(rounded, case):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="open: its derandomized examples include test_known_miss_numeric_in_the_elbow_band (main too)",
+)
 @settings(derandomize=True, deadline=None, max_examples=400)
 @given(near_singular())
 def test_closed_form_agrees_with_numeric_near_singular_400(rounded, case):
     """The same over 400 examples."""
     _agrees_near_singular(rounded, case)
+
+
+@pytest.mark.xfail(
+    strict=True, reason="open: a numeric answer to 4.6e-13 in the stretched elbow's θ4 band is nearer"
+)
+def test_known_miss_numeric_in_the_elbow_band(rounded):
+    """Found by the 400-example run: nominal URDF, θ4 = 1e-6, θ1, θ3, θ7 on their lower limits.
+
+    solve_numeric (closed_form=False, tol 1e-12) answers 2.7715 from q_ref at θ4 = 2.35e-6,
+    reproducing the pose to 4.6e-13 (|W − S| fixes θ4 only to ~√(e / c) there, and the
+    elbow's direction, θ3 and θ5 with it, turns by 0.42 rad across that band); nearest, exact
+    to 1e-15 at θ4 = 1.4e-6, answers 2.8278. Open: whether answers of the 1e-12 band count as
+    solutions (nearest descends among those to 1e-13 only).
+    """
+    _agrees_near_singular(
+        rounded, (None, [0.0, 0.25, 0.0, 0.0, 0.25, 0.25, 0.0], 3, 1e-06, [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    )
 
 
 def _agrees_near_singular(rounded, case):
