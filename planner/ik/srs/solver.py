@@ -664,8 +664,9 @@ class SrsIK:
         family θ_i + σ θ_k = s the pose comes within FAMILY_GAP of) are each polished by
         Newton on the arm's own FK (:meth:`Polisher.polish`), where that stalls finished by
         Gauss–Newton (:meth:`Polisher.finish`), and where that stalls too (a near family, ε =
-        |sin(θ_mid − φ)| ~1e-7: the solutions sweep it over ~ε of arm angle) finished with the
-        aligned middle angles held at the seed's, then freed; each kept only when ‖e‖ ≤ 1e-12
+        |sin(θ_mid − φ)| ~1e-7: the solutions sweep it over ~ε of arm angle) and the seed is
+        nearer ref than ``found``, finished with the aligned middle angles held at the seed's,
+        then freed; each kept only when ‖e‖ ≤ 1e-12
         and :meth:`_passes` holds (within the limits, the pose reproduced); the nearest kept
         one, descended by :meth:`_refined`, replaces ``found`` when nearer in the weighted norm.
         Seeds farther from ref than ``found`` by more than :data:`_SEED_REACH` are not polished.
@@ -678,11 +679,11 @@ class SrsIK:
         reach = (math.sqrt(best) + _SEED_REACH) ** 2
         d_seed = (w * (seeds - ref) ** 2).sum(-1)
         polished = []
-        for seed in seeds[d_seed < reach]:
+        for seed, d_j in zip(seeds[d_seed < reach], d_seed[d_seed < reach], strict=True):
             p, err = self._polisher.polish(T, seed)
             if not err <= _FAMILY_TOL:  # stalled at a singular root (three axes on a line)
                 p, err = self._polisher.finish(T, p)
-            if not err <= _FAMILY_TOL:  # stalled on the near family: its middle angles held, then freed
+            if not err <= _FAMILY_TOL and d_j < best:  # stalled on the near family: held, then freed
                 p, err = self._polisher.finish(T, seed, held=self._aligned_middles(seed))
                 p, err = self._polisher.finish(T, p)
             if err <= _FAMILY_TOL:
