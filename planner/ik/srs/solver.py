@@ -27,7 +27,7 @@ from planner._checks import (
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.interval_sets import merge_intervals
 from planner.ik.polish import Polisher
-from planner.ik.srs import corner, family, search
+from planner.ik.srs import corner, family, lines, search
 from planner.ik.srs.arm_angle import BRANCHES, TAU_MARGIN, ArmAngleForm, rotation
 from planner.ik.srs.intervals import LIMIT_TOL, assemble, feasible_cells
 from planner.ik.srs.native import compiled_for
@@ -62,6 +62,9 @@ _ELBOW_DECADE = 0.1  # ... (the ratio of consecutive samples)
 _CORNER_SETTLED = 4  # _with_corner settles at most this many of its nearest rows that fail the check
 _REF_PATIENCE = 20  # _multistart's Newton from q_ref: iterations without halving the error before it stops
 _SETTLE_PATIENCE = 200  # _settled's last Newton from a seed: iterations without halving the error
+_LINE_SAMPLES = 16  # _with_lines seeds from the closed form's rows at this many ψ over the circle ...
+_LINE_SETTLED = 8  # ... and settles at most this many of its nearest seeds
+_BOUND_SEEDS = 4  # _with_bounds finishes at most this many candidates with joints held on their bounds
 
 
 class SrsIK:
@@ -116,6 +119,8 @@ class SrsIK:
             for a in (0.0, math.pi)
             for b in (0.0, math.pi)
         }
+        # three or four odd axes on one line away from the chains (lines.py): their families
+        self._lines = lines.lines(arm, self.form, self.lower, self.upper, skip=[c.q for c in self._chains])
         self._inexact = params.misfit > _EXACT
         self._near = (math.inf, math.inf)  # set by _closed_nearest
         lo, hi = 2.0 * (self.form._K0 - self.form._rho4), 2.0 * (self.form._K0 + self.form._rho4)
@@ -370,7 +375,9 @@ class SrsIK:
         :meth:`_refined`; on such an arm, where the pose comes within ~1e-3 rad of aligned
         axes (the closed form's ranking of candidates is then unreliable by the misfit over
         the distance to the singularity), the descent from each of the best distinct
-        candidates, the nearest result kept (:meth:`_multistart`).
+        candidates, the nearest result kept (:meth:`_multistart`). Then, nearer ref when they
+        pass, the candidates of the families, lines, bounds (near singular poses; the bounds
+        also always on a misfit arm), corner and chains searches below.
         """
         try:
             first = self._closed_nearest(T, ref, w, window=window)
@@ -383,6 +390,10 @@ class SrsIK:
         found = self._descended(T, ref, w, first)
         if self._near[0] <= search.FAMILY_GAP:
             found = self._with_families(T, ref, w, found)
+        if self._lines and self._near[0] <= search.REFINE_GAP:  # a triple within ~0.1 rad of aligned
+            found = self._with_lines(T, ref, w, found)
+        if min(self._near) <= search.FAMILY_GAP or self._inexact:
+            found = self._with_bounds(T, ref, w, found)
         if self._near[1] <= search.FAMILY_GAP:
             if self._near[0] <= search.FAMILY_GAP:  # and a triple near aligned: the corner
                 found = self._with_corner(T, ref, w, found)
@@ -481,6 +492,84 @@ class SrsIK:
         psi, b = self.arm_angle(kept)
         return kept, b, psi
 
+    def _with_lines(self, T, ref, w, found):
+        """(q, b, ψ): ``found`` or, when nearer ref, a solution settled from a line family's member.
+
+        For every line of :func:`planner.ik.srs.lines.lines` (three or four odd axes on one
+        line) whose family the pose is near (:func:`planner.ik.srs.lines.near`), the seeds of
+        :func:`planner.ik.srs.lines.seeds` from the closed form's rows at :data:`_LINE_SAMPLES`
+        arm angles over the circle (every branch) and ``found``; the nearest
+        :data:`_LINE_SETTLED` seeds nearer ref than ``found`` are settled on the arm's FK
+        (:meth:`_settled`), the nearest that passes replacing ``found``.
+        """
+        near = lines.near(self._lines, self.form, T)
+        if not near:
+            return found
+        ps = self.form.setup(T[None])
+        if not ps.exists[0]:
+            return found
+        psi = -math.pi + (2.0 * math.pi / _LINE_SAMPLES) * np.arange(_LINE_SAMPLES)
+        rows = self.form.angles(ps, psi[None], lower=self.lower, upper=self.upper)[0].reshape(-1, 7)
+        rows = np.concatenate([rows, found[0][None]])
+        made = [lines.seeds(line, rows, self.lower, self.upper, ref, w) for line in near]
+        S = np.concatenate([m[0] for m in made])
+        H = np.concatenate([m[1] for m in made])
+        return self._held_nearest(T, ref, w, found, S, H, _LINE_SETTLED)
+
+    def _with_bounds(self, T, ref, w, found):
+        """(q, b, ψ): ``found`` or, when nearer ref, a candidate finished with its joints on their bounds.
+
+        Near a singular configuration the closed form's rows are within the limits only to
+        the pose's widening (τ near the stretched elbow): a row a joint of which is beyond its
+        bound by that much misses the pose once clipped, and the Newton polish within the box
+        stalls there. Where the solutions meet a bound (a corner of the box: one or more
+        joints on their limits) the limit itself is the candidate: the joints on or beyond
+        their bounds held there, the others solved by :meth:`Polisher.finish` (Gauss–Newton),
+        the result settled by :meth:`_settled` (which keeps it only when it passes). The
+        candidates: the rows at the ends of the feasible arm-angle intervals (where a joint
+        meets its bound), nearer ref than ``found``, nearest first, at most
+        :data:`_BOUND_SEEDS` of them. On an arm that is SRS only to a misfit this runs at every
+        pose: the ideal arm's rows at a corner of two limits can lie beyond both (seen: 8.6e-10
+        at q's arm angle, 5.4e-8 at the interval's end, misfit 1.3e-10), leaving the search no
+        candidate near it.
+        """
+        ps = self.form.setup(T[None])
+        if not ps.exists[0]:
+            return found
+        ends = [(b, x) for b, ivs in enumerate(self.branch_intervals(T)) for iv in ivs for x in iv]
+        if not ends:
+            return found
+        at = self.form.angles(ps, np.array([[x for _, x in ends]]), lower=self.lower, upper=self.upper)[0]
+        Q = at[np.arange(len(ends)), [b for b, _ in ends]]
+        H = (Q <= self.lower) | (Q >= self.upper)
+        use = H.any(axis=1) & np.isfinite(Q).all(axis=1)
+        return self._held_nearest(T, ref, w, found, Q[use], H[use], _BOUND_SEEDS)
+
+    def _held_nearest(self, T, ref, w, found, S, H, most: int):
+        """(q, b, ψ): ``found`` or, when nearer ref, the nearest of the seeds S (M, 7) settled.
+
+        The seeds nearer ref than ``found`` in the weighted norm, nearest first, at most
+        ``most`` of them: each with its joints H (M, 7) bool held (a bound, an aligned middle
+        angle) solved by :meth:`Polisher.finish` first, then :meth:`_settled`; the nearest
+        that passes replaces ``found``.
+        """
+        best = float(w @ (found[0] - ref) ** 2)
+        kept = None
+        d = (w * (S - ref) ** 2).sum(-1)
+        for j in np.argsort(d)[:most]:
+            if not d[j] < best:
+                break
+            seed = S[j]
+            if H[j].any():
+                seed, _ = self._polisher.finish(T, seed, held=H[j])
+            p = self._settled(T, seed, ref, w)
+            if p is not None and float(w @ (p - ref) ** 2) < best:
+                kept, best = p, float(w @ (p - ref) ** 2)
+        if kept is None:
+            return found
+        psi_k, b = self.arm_angle(kept)
+        return kept, b, psi_k
+
     def _settled(self, T, seed, ref, w) -> np.ndarray | None:
         """Return ``seed`` polished onto T (Newton, else Gauss–Newton) and descended toward ref, or None.
 
@@ -507,7 +596,10 @@ class SrsIK:
         resolves that family to its rounding only. Each member nearest ref is settled on the
         arm's FK (:meth:`_settled`); the nearest one that passes replaces ``found`` when nearer
         in the weighted norm (``found`` None: any that passes). Where some member is near the
-        pose, ref itself (clipped into the limits) is settled likewise, as one more seed.
+        pose, ref itself (clipped into the limits) is settled likewise, as one more seed. Each
+        member is also settled after Gauss–Newton with θ2 and θ6 held aligned (θ4 free): where
+        both pairs are exactly aligned but θ4 is off stretched (−1e-8) the pose is on the pair
+        families, not the chain's, and the member, left at ~1e-9 by Newton, reaches them so.
         """
         best = math.inf if found is None else float(w @ (found[0] - ref) ** 2)
         kept = None
@@ -516,9 +608,14 @@ class SrsIK:
             seeds.append(np.clip(ref, self.lower, self.upper)[None])
         for members in seeds:
             for seed in members:
-                p = self._settled(T, seed, ref, w)
-                if p is not None and float(w @ (p - ref) ** 2) < best:
-                    kept, best = p, float(w @ (p - ref) ** 2)
+                tries = [seed]
+                held = self._aligned_middles(seed)
+                if held.any():  # and with θ2, θ6 held aligned: the pair families off the chain's θ4
+                    tries.append(self._polisher.finish(T, seed, held=held)[0])
+                for x in tries:
+                    p = self._settled(T, x, ref, w)
+                    if p is not None and float(w @ (p - ref) ** 2) < best:
+                        kept, best = p, float(w @ (p - ref) ** 2)
         if kept is None:
             return found
         psi, b = self.arm_angle(kept)
@@ -565,7 +662,11 @@ class SrsIK:
 
         The seeds of :func:`planner.ik.srs.family.members` (the member nearest ref of every
         family θ_i + σ θ_k = s the pose comes within FAMILY_GAP of) are each polished by
-        Newton on the arm's own FK (:meth:`Polisher.polish`) and kept only when ‖e‖ ≤ 1e-12
+        Newton on the arm's own FK (:meth:`Polisher.polish`), where that stalls finished by
+        Gauss–Newton (:meth:`Polisher.finish`), and where that stalls too (a near family, ε =
+        |sin(θ_mid − φ)| ~1e-7: the solutions sweep it over ~ε of arm angle) and the seed is
+        nearer ref than ``found``, finished with the aligned middle angles held at the seed's,
+        then freed; each kept only when ‖e‖ ≤ 1e-12
         and :meth:`_passes` holds (within the limits, the pose reproduced); the nearest kept
         one, descended by :meth:`_refined`, replaces ``found`` when nearer in the weighted norm.
         Seeds farther from ref than ``found`` by more than :data:`_SEED_REACH` are not polished.
@@ -578,8 +679,13 @@ class SrsIK:
         reach = (math.sqrt(best) + _SEED_REACH) ** 2
         d_seed = (w * (seeds - ref) ** 2).sum(-1)
         polished = []
-        for seed in seeds[d_seed < reach]:
+        for seed, d_j in zip(seeds[d_seed < reach], d_seed[d_seed < reach], strict=True):
             p, err = self._polisher.polish(T, seed)
+            if not err <= _FAMILY_TOL:  # stalled at a singular root (three axes on a line)
+                p, err = self._polisher.finish(T, p)
+            if not err <= _FAMILY_TOL and d_j < best:  # stalled on the near family: held, then freed
+                p, err = self._polisher.finish(T, seed, held=self._aligned_middles(seed))
+                p, err = self._polisher.finish(T, p)
             if err <= _FAMILY_TOL:
                 polished.append(p)
         if not polished:
@@ -594,6 +700,13 @@ class SrsIK:
         q = q if p is None else p
         psi, b = self.arm_angle(q)
         return q, b, psi
+
+    def _aligned_middles(self, q: np.ndarray) -> np.ndarray:
+        """Return (7,) bool: θ2 and/or θ6 where q's triple is aligned to |sin(θ_mid − φ)| ≤ ALIGNED_SIN."""
+        held = np.zeros(7, dtype=bool)
+        for t, j in enumerate((1, 5)):
+            held[j] = abs(math.sin(q[j] - self.form.phi[t])) <= family.ALIGNED_SIN
+        return held
 
     def _refined(self, T, q, ref, w) -> np.ndarray | None:
         """Return q polished and descended toward ref on the arm's FK, or None when that is no nearer.
