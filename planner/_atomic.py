@@ -18,6 +18,7 @@ import os
 import shutil
 import signal
 import tempfile
+import threading
 
 try:
     import fcntl
@@ -251,6 +252,39 @@ def _new_stage(folder: str) -> tuple[str, int]:
     return stage, fd
 
 
+@contextlib.contextmanager
+def _signals_held():
+    """Hold SIGINT, SIGTERM and SIGHUP back while the block runs; deliver them after it.
+
+    Two layers. The block's thread blocks the signals (``pthread_sigmask``), so the kernel
+    gives one that arrives to another thread of the process, if there is one (a BLAS pool's,
+    a library's). Python then runs its handler in the main thread all the same, at its next
+    instruction: so in the main thread the handlers of the three signals (Python handlers,
+    or the default action) are also replaced for the block by one that only records the
+    signal. After the block the handlers are put back, the mask is lifted (a signal the
+    mask held is delivered then), and each recorded signal is raised again
+    (``signal.raise_signal``): it takes its usual course, once the block is complete.
+    Ignored signals stay ignored; outside the main thread only the mask applies.
+    """
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD) if hasattr(signal, "pthread_sigmask") else None
+    held: list[int] = []
+    previous: dict = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in _HELD:
+            handler = signal.getsignal(signum)
+            if callable(handler) or handler == signal.SIG_DFL:
+                previous[signum] = signal.signal(signum, lambda signum, frame: held.append(signum))
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        if mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        for signum in dict.fromkeys(held):
+            signal.raise_signal(signum)
+
+
 class OutputSet:
     """A set of files and folders written as a whole into ``folder``.
 
@@ -309,23 +343,18 @@ class OutputSet:
         """
         names = [os.path.basename(inside(self.folder, e)) for e in entries]
         old = tempfile.mkdtemp(prefix=".planner-old-", dir=self.stage)
-        mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD) if hasattr(signal, "pthread_sigmask") else None
-        try:
-            with _directory_held(self.folder):  # one set at a time moves into the folder
-                for name in names:
-                    if os.path.lexists(os.path.join(self.folder, name)):
-                        os.replace(os.path.join(self.folder, name), os.path.join(old, name))
-                written = []
-                for name in names:
-                    src = os.path.join(self.stage, name)
-                    if os.path.lexists(src):
-                        os.replace(src, os.path.join(self.folder, name))
-                        written.append(os.path.join(self.folder, name))
-        finally:
-            if mask is not None:
-                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        with _signals_held(), _directory_held(self.folder):  # one set at a time moves into the folder
+            for name in names:
+                if os.path.lexists(os.path.join(self.folder, name)):
+                    os.replace(os.path.join(self.folder, name), os.path.join(old, name))
+            written = []
+            for name in names:
+                src = os.path.join(self.stage, name)
+                if os.path.lexists(src):
+                    os.replace(src, os.path.join(self.folder, name))
+                    written.append(os.path.join(self.folder, name))
+            self.created = []  # the folder now holds the set: abort must not remove it
         self._remove_stage()
-        self.created = []
         return written
 
     def abort(self) -> None:

@@ -1,0 +1,112 @@
+"""An OutputSet's commit holds the stop signals back even where another thread receives them.
+
+The commit blocks SIGINT, SIGTERM and SIGHUP in its thread, so the kernel gives a signal that
+arrives to another thread of the process (a BLAS pool's, a library's), if there is one; Python
+still runs its handler in the main thread, at its next instruction. Held out: with a second
+thread alive, a SIGINT during the renames raised KeyboardInterrupt between two of them and left
+the folder with part of the new set and part of the old one. The truth here is the folder's
+content when the handler runs and after the commit.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+from planner import _atomic
+
+NAMES = ["a.txt", "b.txt", "c.txt"]
+
+
+def _staged(folder) -> _atomic.OutputSet:
+    """A folder holding the old set, and an OutputSet with the new one staged."""
+    for name in NAMES:
+        (folder / name).write_text("old\n")
+    out = _atomic.OutputSet(folder)
+    for name in NAMES:
+        with open(out.path(name), "w") as f:
+            f.write("new\n")
+    return out
+
+
+def _contents(folder) -> dict[str, str]:
+    return {name: (folder / name).read_text() for name in NAMES if (folder / name).exists()}
+
+
+@pytest.fixture
+def other_thread():
+    """A second thread that does not block the signals, alive for the test."""
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait, daemon=True)
+    thread.start()
+    yield thread
+    stop.set()
+    thread.join()
+
+
+@pytest.fixture
+def signal_at_first_rename(monkeypatch):
+    """Make the commit's first rename send ``signal_at_first_rename.signum`` to the process."""
+
+    class Trigger:
+        signum = signal.SIGINT
+        sent = False
+
+    replace = os.replace
+
+    def replace_and_signal(src, dst):
+        replace(src, dst)
+        if not Trigger.sent:
+            Trigger.sent = True
+            os.kill(os.getpid(), Trigger.signum)
+            time.sleep(0.2)  # the other thread takes the signal; the main thread runs on
+
+    monkeypatch.setattr(_atomic.os, "replace", replace_and_signal)
+    return Trigger
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=lambda s: s.name)
+def test_a_signal_taken_by_another_thread_comes_after_the_whole_set(
+    tmp_path, other_thread, signal_at_first_rename, signum
+):
+    seen = []
+
+    def handler(received, frame):
+        seen.append((received, _contents(tmp_path)))
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signum, handler)
+    try:
+        signal_at_first_rename.signum = signum
+        out = _staged(tmp_path)
+        with pytest.raises(KeyboardInterrupt):
+            out.commit(NAMES)
+    finally:
+        signal.signal(signum, previous)
+    assert signal_at_first_rename.sent
+    assert seen == [(signum, dict.fromkeys(NAMES, "new\n"))]  # once, with the whole new set in place
+    assert _contents(tmp_path) == dict.fromkeys(NAMES, "new\n")
+
+
+def test_the_handlers_and_the_mask_come_back(tmp_path):
+    before = {s: signal.getsignal(s) for s in _atomic._HELD}
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, set())
+    _staged(tmp_path).commit(NAMES)
+    assert {s: signal.getsignal(s) for s in _atomic._HELD} == before
+    assert signal.pthread_sigmask(signal.SIG_BLOCK, set()) == mask
+    assert _contents(tmp_path) == dict.fromkeys(NAMES, "new\n")
+
+
+def test_an_ignored_signal_stays_ignored(tmp_path, other_thread, signal_at_first_rename):
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        signal_at_first_rename.signum = signal.SIGHUP
+        _staged(tmp_path).commit(NAMES)
+        assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, previous)
+    assert _contents(tmp_path) == dict.fromkeys(NAMES, "new\n")
