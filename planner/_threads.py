@@ -11,13 +11,16 @@ with one, the Cholesky factor of a 300×300 matrix 160 ms against 0.38 ms, one t
 
 The runtimes read their thread count once, when NumPy first loads them, so
 :func:`default_one_blas_thread` must run before ``import numpy``: the ``planner`` entry point
-(:mod:`planner._entry`) and ``tests/conftest.py`` call it first. A user who sets any of
+(:mod:`planner._entry`) and ``tests/conftest.py`` call it first. Library code that calls
+small dense algebra in a loop, for a user who imported NumPy with the default count, limits
+the loaded libraries for the call instead (:func:`one_blas_thread`). A user who sets any of
 :data:`THREAD_VARIABLES` keeps their choice for all of them. Parallel work (``planner sweep``)
 runs in processes, which inherit the setting.
 """
 
+import contextlib
 import os
-from collections.abc import MutableMapping
+from collections.abc import Iterator, MutableMapping
 
 #: The environment variables by which OpenBLAS, OpenMP, MKL and BLIS take their thread count.
 THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
@@ -33,3 +36,20 @@ def default_one_blas_thread(environ: MutableMapping[str, str] = os.environ) -> b
     for name in THREAD_VARIABLES:
         environ[name] = "1"
     return True
+
+
+_CONTROLLER: list = []  # threadpoolctl's controller, made at the first use (it lists the loaded libraries)
+
+
+@contextlib.contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """Limit the BLAS libraries loaded in the process to one thread within the block (threadpoolctl).
+
+    The libraries are listed once, at the first use; the previous counts come back after the block.
+    """
+    if not _CONTROLLER:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER.append(ThreadpoolController())
+    with _CONTROLLER[0].limit(limits=1, user_api="blas"):
+        yield

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from planner._threads import THREAD_VARIABLES, default_one_blas_thread
+from planner._threads import THREAD_VARIABLES, default_one_blas_thread, one_blas_thread
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -64,3 +64,20 @@ def test_the_users_count_reaches_the_runtime():
         pytest.skip("one CPU: a count of 2 cannot be told apart from the runtime's own cap")
     counts = _blas_threads({"OPENBLAS_NUM_THREADS": "2"})
     assert counts and all(n == 2 for n in counts), counts
+
+
+def test_one_blas_thread_limits_the_loaded_libraries_within_the_block():
+    import numpy as np
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    def counts():
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    np.linalg.cholesky(np.eye(3))  # NumPy's BLAS loaded
+    with threadpool_limits(2, user_api="blas"):  # conftest's count is 1: start from 2
+        outside = counts()
+        with one_blas_thread():
+            inside = counts()
+        after = counts()
+    assert inside and all(n == 1 for n in inside), inside
+    assert after == outside and any(n == 2 for n in outside), (outside, after)

@@ -83,6 +83,7 @@ from planner._native import (
     read_checked,
     store_checked,
 )
+from planner._threads import one_blas_thread
 from planner.trajopt.transcription import Layout
 from planner.trajopt.via import MIN_GAP, Via, locate, weights
 
@@ -893,26 +894,12 @@ def newton(
     Notes
     -----
     The run's dense algebra (Schur complements of ~20–60 rows, 329 columns at 50 knots) is
-    too small for BLAS threads: it runs with one (:func:`_one_blas_thread`; with two on the
+    too small for BLAS threads: it runs with one (:func:`planner._threads.one_blas_thread`; with two on the
     2-core benchmark machine under load, its CPU time was ~4× larger, the waiting thread
     spinning).
     """
-    with _one_blas_thread():
+    with one_blas_thread():
         return _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
-
-
-_BLAS: list = []  # threadpoolctl's controller, made at the first use (it lists the loaded libraries)
-
-
-@contextlib.contextmanager
-def _one_blas_thread():
-    """Limit the BLAS libraries of the process to one thread within the block (threadpoolctl)."""
-    if not _BLAS:
-        from threadpoolctl import ThreadpoolController
-
-        _BLAS.append(ThreadpoolController())
-    with _BLAS[0].limit(limits=1, user_api="blas"):
-        yield
 
 
 def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds) -> dict | None:
