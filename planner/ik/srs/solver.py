@@ -487,6 +487,10 @@ class SrsIK:
         k = int(np.argmin(d))
         if d[k] < best:
             kept = Q[k]
+        return self._replacing(found, kept)
+
+    def _replacing(self, found, kept):
+        """(q, b, ψ) of ``kept`` (7,), with its branch and arm angle; ``found`` where kept is None."""
         if kept is None:
             return found
         psi, b = self.arm_angle(kept)
@@ -565,10 +569,7 @@ class SrsIK:
             p = self._settled(T, seed, ref, w)
             if p is not None and float(w @ (p - ref) ** 2) < best:
                 kept, best = p, float(w @ (p - ref) ** 2)
-        if kept is None:
-            return found
-        psi_k, b = self.arm_angle(kept)
-        return kept, b, psi_k
+        return self._replacing(found, kept)
 
     def _settled(self, T, seed, ref, w) -> np.ndarray | None:
         """Return ``seed`` polished onto T (Newton, else Gauss–Newton) and descended toward ref, or None.
@@ -616,10 +617,7 @@ class SrsIK:
                     p = self._settled(T, x, ref, w)
                     if p is not None and float(w @ (p - ref) ** 2) < best:
                         kept, best = p, float(w @ (p - ref) ** 2)
-        if kept is None:
-            return found
-        psi, b = self.arm_angle(kept)
-        return kept, b, psi
+        return self._replacing(found, kept)
 
     def _rescued(self, T, ref, w, failed: SolverError):
         """(q, b, ψ) when every closed-form candidate failed its check; else raise ``failed``.
