@@ -25,6 +25,12 @@ loaded:
 A folder that fails its check is not used at all: the callers take their Python paths and
 :func:`cache_problem` says why. Data files (the serialized NLPs) follow the same rules: an
 owner-only file beside its ``.sha256`` record, read once and hashed as read before use.
+
+The folder does not grow without end: each library's modification time is set when it is
+used, and when a new library is built, those of the same name unused for ``UNUSED_DAYS``
+days (other versions of the source, or arms no longer planned for) are removed, with the
+temporary files of builds killed more than a day ago. The serialized NLPs have their own
+bound (:func:`planner.trajopt.nlp._evict`).
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ import shutil
 import signal
 import stat
 import subprocess
+import time
 import warnings
 
 from planner._atomic import atomic_path
@@ -55,6 +62,9 @@ __all__ = [
     "store_checked",
     "trusted_library",
 ]
+
+UNUSED_DAYS = 30.0
+"""A cached library unused for this many days [d] is removed when a library of its name is built."""
 
 
 def cache_dir() -> str:
@@ -103,8 +113,14 @@ def cache_problem(folder: str | None = None) -> str | None:
 
 
 def trusted_library(library: str, digest: str | None = None) -> bool:
-    """Check a compiled library before it is loaded (:func:`_trusted`), and its SHA-256 when given."""
-    return _trusted(library) and (digest is None or file_digest(library) == digest)
+    """Check a compiled library before it is loaded (:func:`_trusted`), and its SHA-256 when given.
+
+    A library that passes is marked used (:func:`_used`).
+    """
+    if not (_trusted(library) and (digest is None or file_digest(library) == digest)):
+        return False
+    _used(library)
+    return True
 
 
 def _trusted(library: str) -> bool:
@@ -179,6 +195,7 @@ def compile_library(source: str, name: str, *, flags: str, salt: str = "") -> st
             digest = hashlib.sha256(fh.read() + salt.encode() + flags.encode()).hexdigest()[:20]
         library = os.path.join(folder, f"{name}-{digest}.so")
         if _trusted(library):
+            _used(library)
             return library
         with atomic_path(library, suffix=".so") as tmp:
             _run_compiler([compiler, *flags.split(), source, "-o", tmp, "-lm"], timeout=600)
@@ -188,9 +205,51 @@ def compile_library(source: str, name: str, *, flags: str, salt: str = "") -> st
             with open(tmp_record, "w", encoding="ascii") as fh:
                 fh.write(record + "\n")
         os.chmod(library + ".sha256", 0o600)
+        _evict_unused(folder, name, keep=library)
         return library if _trusted(library) else None
     except (OSError, subprocess.SubprocessError):
         return None
+
+
+def _used(path: str) -> None:
+    """Set the modification time of ``path`` to now: it was used (:func:`_evict_unused` keeps it)."""
+    try:
+        os.utime(path)
+    except OSError:
+        pass  # a read-only cache stays as it is
+
+
+def _evict_unused(folder: str, name: str, *, keep: str) -> None:
+    """Remove the libraries ``<name>-<hash>.so`` of ``folder`` unused for UNUSED_DAYS, with their records.
+
+    ``keep`` (the library just built) stays whatever its time. Also removes the temporary
+    files (``.tmp-*``) older than a day: what a build or write killed by SIGKILL left behind (a
+    younger one may be a concurrent build's). A file that another process removes first, or
+    that cannot be removed, is skipped.
+    """
+    now = time.time()
+    stale = [
+        path
+        for path in glob.glob(os.path.join(glob.escape(folder), f"{glob.escape(name)}-{'[0-9a-f]' * 20}.so"))
+        if path != keep and _age(path, now) > UNUSED_DAYS * 86400.0
+    ]
+    temporary = glob.glob(os.path.join(glob.escape(folder), ".tmp-*"))
+    stale += [path for path in temporary if _age(path, now) > 86400.0]
+    for path in stale:
+        for victim in (path, path + ".sha256"):
+            try:
+                os.remove(victim)
+            except OSError:
+                pass
+
+
+def _age(path: str, now: float) -> float:
+    """Seconds since ``path`` was last modified (0 for a path that is gone or not a regular file)."""
+    try:
+        st = os.lstat(path)
+    except OSError:
+        return 0.0
+    return now - st.st_mtime if stat.S_ISREG(st.st_mode) else 0.0
 
 
 def _run_compiler(argv: list[str], *, timeout: float) -> None:

@@ -4,6 +4,7 @@ import ctypes
 import os
 import shutil
 import stat
+import time
 
 import pytest
 
@@ -125,3 +126,42 @@ def test_a_library_is_trusted_only_with_its_record_and_the_named_content(source)
     with open(library, "ab") as fh:
         fh.write(b"tampered")
     assert not _native.trusted_library(library)
+
+
+def _age_by(path, days):
+    """Set the modification time of ``path`` ``days`` days into the past."""
+    then = os.stat(path).st_mtime - days * 86400.0
+    os.utime(path, (then, then))
+
+
+def test_a_build_removes_libraries_of_its_name_unused_for_the_retention_age(source, tmp_path):
+    """Another source version's library, unused past UNUSED_DAYS, goes with its record; a used one stays."""
+    old = _build(source)
+    with open(source, "a") as fh:
+        fh.write("int planner_cache_other(void) { return 2; }\n")
+    middle = _build(source)
+    assert middle != old
+    _age_by(old, _native.UNUSED_DAYS + 1.0)
+    _age_by(middle, _native.UNUSED_DAYS - 1.0)
+    other_name = _native.compile_library(source, "probe_other", flags="-O2 -fPIC -shared")
+    _age_by(other_name, _native.UNUSED_DAYS + 1.0)
+    killed = os.path.join(os.path.dirname(old), ".tmp-killed-build.so")
+    with open(killed, "wb") as fh:
+        fh.write(b"partial")
+    _age_by(killed, 2.0)
+    with open(source, "a") as fh:
+        fh.write("int planner_cache_third(void) { return 3; }\n")
+    newest = _build(source)
+    assert os.path.exists(newest) and os.path.exists(middle)
+    assert not os.path.exists(old) and not os.path.exists(old + ".sha256")
+    assert os.path.exists(other_name)  # another name: not this build's to remove
+    assert not os.path.exists(killed)
+
+
+def test_a_cache_hit_marks_the_library_used(source):
+    """A hit (compile_library, trusted_library) sets the time that the retention age counts from."""
+    library = _build(source)
+    for hit in (_build, _native.trusted_library):
+        _age_by(library, _native.UNUSED_DAYS + 1.0)
+        assert hit(source if hit is _build else library)
+        assert time.time() - os.stat(library).st_mtime < 60.0, hit
