@@ -1,7 +1,9 @@
-"""The kernel's two builds (generic x86-64 and AVX2) give the same results bit for bit.
+"""The kernel's builds (generic x86-64, AVX2, and plain C) give the same results bit for bit.
 
 The loader takes the AVX2 build of ``distance.c`` where the CPU runs it; its results must be
-those of the generic build exactly: d, J and the minimizers of ``signed_distances`` (random
+those of the generic build exactly. So must those of the plain C path, the one a CPU without
+SSE2 (not x86) compiles: here it is built with ``__SSE2__`` undefined, which selects it on
+this machine. Compared: d, J and the minimizers of ``signed_distances`` (random
 configurations and a motion, which takes the warm-start path; clipped and not), every proxy
 row of ``proxy_distances`` and the ``in_collision`` screen. The truth is the other build's
 output on the same inputs (two libraries compiled from one source with different flags).
@@ -13,6 +15,8 @@ against the minima of every ``proxy_distances`` row, bit for bit, with whichever
 """
 
 from __future__ import annotations
+
+import ctypes
 
 import numpy as np
 import pytest
@@ -27,17 +31,28 @@ from test_collision_distance import (
 )
 from test_collision_signed_distances import _check_minima
 
+from planner._native import compile_library
 from planner.collision import Scene, SceneObject, Shape, distance
 from planner.collision.model import CollisionModel
 
+BUILDS = ("avx2", "plain")
 
-def _both():
+
+def _both(other: str):
+    """The generic build and ``other``: "avx2" (the loader's), or "plain" (C without SSE2 intrinsics)."""
     found = distance.builds()
     if found["generic"] is None:
         pytest.skip("no C compiler and no packaged kernel: the kernel runs its NumPy reference")
-    if found["avx2"] is None:
-        pytest.skip("this CPU does not run AVX2 (or the AVX2 build failed): only the generic build runs here")
-    return found["generic"], found["avx2"]
+    if other == "avx2":
+        if found["avx2"] is None:
+            pytest.skip(
+                "this CPU does not run AVX2 (or the AVX2 build failed): only the generic build runs here"
+            )
+        return found["generic"], found["avx2"]
+    path = compile_library(distance.SOURCE, "distance_plain", flags=f"{distance._FLAGS} -U__SSE2__")
+    if path is None:
+        pytest.skip("the plain C build needs a C compiler")
+    return found["generic"], distance._typed(ctypes.CDLL(path))
 
 
 def _motion(arm, count: int, seed: int) -> np.ndarray:
@@ -48,12 +63,12 @@ def _motion(arm, count: int, seed: int) -> np.ndarray:
     return np.vstack([a + t * (b - a) for a, b in zip(ends[:-1], ends[1:], strict=True)])
 
 
-def _same(cm: CollisionModel, Q: np.ndarray, fars) -> None:
-    generic, avx2 = _both()
-    assert generic.cd_built_avx2() == 0 and avx2.cd_built_avx2() == 1
+def _same(cm: CollisionModel, Q: np.ndarray, fars, other: str) -> None:
+    generic, built = _both(other)
+    assert generic.cd_built_avx2() == 0 and built.cd_built_avx2() == (other == "avx2")
     layout = cm.kernel.layout
     for far in fars:
-        a, b = distance.Kernel(layout, generic), distance.Kernel(layout, avx2)
+        a, b = distance.Kernel(layout, generic), distance.Kernel(layout, built)
         for q in Q:
             da, Ja, ia = a.exact_distances(q, far, index=True)
             db, Jb, ib = b.exact_distances(q, far, index=True)
@@ -62,19 +77,21 @@ def _same(cm: CollisionModel, Q: np.ndarray, fars) -> None:
             np.testing.assert_array_equal(ia, ib)
 
 
-def test_avx2_build_equals_the_generic_build_on_a_shelf():
+@pytest.mark.parametrize("other", BUILDS)
+def test_build_equals_the_generic_build_on_a_shelf(other):
     cm = model("bookshelf_thin_panda", "own")
-    _same(cm, configurations(cm.arm, 1000, 21), (np.inf,))
-    _same(cm, configurations(cm.arm, 200, 22), (0.3,))
-    _same(cm, _motion(cm.arm, 500, 23), (np.inf, 0.05))
+    _same(cm, configurations(cm.arm, 1000, 21), (np.inf,), other)
+    _same(cm, configurations(cm.arm, 200, 22), (0.3,), other)
+    _same(cm, _motion(cm.arm, 500, 23), (np.inf, 0.05), other)
 
 
-def test_avx2_build_equals_the_generic_build_on_every_solid_kind():
+@pytest.mark.parametrize("other", BUILDS)
+def test_build_equals_the_generic_build_on_every_solid_kind(other):
     cm = CollisionModel(with_proxy(panda(), spherized()), _mixed_scene(), margin=0.01)
     Q = configurations(cm.arm, 300, 24)
-    _same(cm, Q, (np.inf, 0.3))
-    generic, avx2 = _both()
-    a, b = distance.Kernel(cm.kernel.layout, generic), distance.Kernel(cm.kernel.layout, avx2)
+    _same(cm, Q, (np.inf, 0.3), other)
+    generic, built = _both(other)
+    a, b = distance.Kernel(cm.kernel.layout, generic), distance.Kernel(cm.kernel.layout, built)
     for q in Q[:50]:
         (da, Ja), (db, Jb) = a.distances(q), b.distances(q)
         assert da.tobytes() == db.tobytes() and Ja.tobytes() == Jb.tobytes()
