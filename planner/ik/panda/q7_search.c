@@ -1233,14 +1233,24 @@ static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out, con
     return 1;
 }
 
-/* the feasible end of the bracket (a feasible, b not, either order) of branch br, to
- * |b − a| < end_tol: Illinois regula falsi on M_b, bisection where M_b is not finite or two
- * steps did not halve the bracket, and a probe end_tol/2 across a secant point that moved
- * its end by less than 1% of the bracket (the secant has converged from one side). The
- * reference, intervals._bisect, bisects: the same change of sign. */
-static double bisect_end(const double *prm, const Pose *P, double a, double b, int br) {
-    double tol = prm[PRM_END_TOL];
-    double fa = margin_at(prm, P, a, br), fb = margin_at(prm, P, b, br);
+/* M_br at q7 = t, and where ≥ 0 branch br's row (7) into row */
+static double margin_row(const double *prm, const Pose *P, double t, int br, double *row) {
+    double q[56], M[8];
+    point(prm, P, t, 0, br, q, M);
+    if (M[br] >= 0) memcpy(row, q + 7 * br, 7 * sizeof(double));
+    return M[br];
+}
+
+/* the feasible end of the bracket between grid points i (feasible) and j (not) of branch br,
+ * to |b − a| < end_tol, and its row into row (7): Illinois regula falsi on M_b from the grid's
+ * values at both, bisection where M_b is not finite or two steps did not halve the bracket, and
+ * a probe end_tol/2 across a secant point that moved its end by less than 1% of the bracket
+ * (the secant has converged from one side). The reference, intervals._bisect, bisects: the
+ * same change of sign. */
+static double bisect_end(const double *prm, const Pose *P, const Grid *g, int i, int j, int br, double *row) {
+    double tol = prm[PRM_END_TOL], a = g->t[i], b = g->t[j];
+    double fa = g->M[8 * i + br], fb = g->M[8 * j + br];
+    memcpy(row, g->q + 56 * g->qi[i] + 7 * br, 7 * sizeof(double));
     int side = 0;
     double w1 = INFINITY, w2 = INFINITY; /* the bracket's width one and two steps before */
     for (int it = 0; it < 200; it++) {
@@ -1251,7 +1261,7 @@ static double bisect_end(const double *prm, const Pose *P, double a, double b, i
         w2 = w1;
         w1 = w;
         if (secant) c = clamp(b - fb * (b - a) / (fb - fa), dmin(a, b) + 0.25 * tol, dmax(a, b) - 0.25 * tol);
-        double fc = margin_at(prm, P, c, br);
+        double fc = margin_row(prm, P, c, br, row);
         if (fc >= 0) {
             int small = secant && fabs(c - a) < 0.01 * w;
             a = c;
@@ -1259,7 +1269,7 @@ static double bisect_end(const double *prm, const Pose *P, double a, double b, i
             if (side == 1) fb *= 0.5;
             side = 1;
             if (small) { /* probe just across a */
-                double p = a + (b > a ? 0.5 : -0.5) * tol, fp = margin_at(prm, P, p, br);
+                double p = a + (b > a ? 0.5 : -0.5) * tol, fp = margin_row(prm, P, p, br, row);
                 if (fp >= 0) a = p, fa = fp;
                 else b = p, fb = fp;
             }
@@ -1270,7 +1280,7 @@ static double bisect_end(const double *prm, const Pose *P, double a, double b, i
             if (side == -1) fa *= 0.5;
             side = -1;
             if (small) { /* probe just across b */
-                double p = b + (a > b ? 0.5 : -0.5) * tol, fp = margin_at(prm, P, p, br);
+                double p = b + (a > b ? 0.5 : -0.5) * tol, fp = margin_row(prm, P, p, br, row);
                 if (fp >= 0) a = p, fa = fp;
                 else b = p, fb = fp;
             }
@@ -1279,17 +1289,18 @@ static double bisect_end(const double *prm, const Pose *P, double a, double b, i
     return a;
 }
 
-/* the scan: grid, refined; per-branch intervals iv[b] (pairs) with counts niv[b] */
+/* the scan: grid, refined; per-branch intervals iv[b] (pairs) with counts niv[b], and the row
+ * (7) of branch b at each end in rows (iv's layout × 7) */
 typedef struct {
     Grid g;
-    double *iv;
+    double *iv, *rows;
     int niv[8], cap_iv;
 } Scan;
 
 static void scan_free(Scan *sc) {
     WORK = sc->g; /* back to the workspace, grown */
     free(sc->iv);
-    sc->iv = NULL;
+    sc->iv = sc->rows = NULL;
 }
 
 /* intervals._pole_rd: r = (r13, r23) = sin q2 (cos q1, sin q1) of branch b (s = +1) at x, and
@@ -1542,18 +1553,30 @@ static int run_scan(const double *prm, const Pose *P, double a, double b, int n_
     for (int b = 0; b < 8; b++)
         for (int i = 0; i < g->n; i++) runs += g->M[8 * i + b] >= 0 && !(i > 0 && g->M[8 * (i - 1) + b] >= 0);
     sc->cap_iv = runs + 1;
-    sc->iv = malloc((size_t)8 * sc->cap_iv * 2 * sizeof(double));
+    sc->iv = malloc((size_t)8 * sc->cap_iv * 2 * 8 * sizeof(double));
     if (!sc->iv) return 0;
+    sc->rows = sc->iv + (size_t)8 * sc->cap_iv * 2;
     for (int b = 0; b < 8; b++) {
-        double *iv = sc->iv + (size_t)2 * sc->cap_iv * b;
+        double *iv = sc->iv + (size_t)2 * sc->cap_iv * b, *rows = sc->rows + (size_t)14 * sc->cap_iv * b;
         int n = 0, M = g->n;
         for (int i = 0; i < M; i++) {
             if (!(g->M[8 * i + b] >= 0) || (i > 0 && g->M[8 * (i - 1) + b] >= 0)) continue;
             int e = i;
             while (e + 1 < M && g->M[8 * (e + 1) + b] >= 0) e++;
             /* an end in a cell nearest has pruned stays on its feasible grid point */
-            iv[2 * n] = i > 0 && !pruned(prm, g, i - 1, b, B) ? bisect_end(prm, P, g->t[i], g->t[i - 1], b) : g->t[i];
-            iv[2 * n + 1] = e < M - 1 && !pruned(prm, g, e, b, B) ? bisect_end(prm, P, g->t[e], g->t[e + 1], b) : g->t[e];
+            double *r0 = rows + 14 * n, *r1 = r0 + 7;
+            if (i > 0 && !pruned(prm, g, i - 1, b, B)) {
+                iv[2 * n] = bisect_end(prm, P, g, i, i - 1, b, r0);
+            } else {
+                iv[2 * n] = g->t[i];
+                memcpy(r0, g->q + 56 * g->qi[i] + 7 * b, 7 * sizeof(double));
+            }
+            if (e < M - 1 && !pruned(prm, g, e, b, B)) {
+                iv[2 * n + 1] = bisect_end(prm, P, g, e, e + 1, b, r1);
+            } else {
+                iv[2 * n + 1] = g->t[e];
+                memcpy(r1, g->q + 56 * g->qi[e] + 7 * b, 7 * sizeof(double));
+            }
             n++;
             i = e;
         }
@@ -1871,12 +1894,13 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
     for (int br = 0; br < 8 && status == 0; br++) {
         int niv = sc.niv[br];
         if (!niv) continue;
-        const double *iv = sc.iv + (size_t)2 * sc.cap_iv * br;
-        /* the interval ends, then the grid's feasible points */
+        const double *iv = sc.iv + (size_t)2 * sc.cap_iv * br, *rows = sc.rows + (size_t)14 * sc.cap_iv * br;
+        /* the interval ends (their rows from the scan), then the grid's feasible points */
         for (int k = 0; k < niv; k++)
             for (int e = 0; e < 2; e++) {
-                double x[7], d = dist_at(prm, &P, iv[2 * k + e], br, qr, wt, x);
-                if (!isfinite(d)) continue;
+                double x[7];
+                memcpy(x, rows + 7 * (2 * k + e), sizeof(x));
+                clip_row(prm, x);
                 /* a singular shoulder split as the answer will be (an end at a limit) */
                 split_row(prm, &P, T, defect, x, qr, wt);
                 consider(&best, dist2(x, qr, wt), iv[2 * k + e], br, x);
