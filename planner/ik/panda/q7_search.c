@@ -811,26 +811,10 @@ static double wrapped_gap(double r, double lo, double hi, double base) {
     return g;
 }
 
-/* A lower bound of D_b over cell c (points c, c + 1) under the scan's own smoothness
- * assumption: q7 = t exactly; where branch b is computed at both ends, each joint within
- * pad = smooth + (the cell's bend, as bend() reads it) of its chord (a cell whose joints bend
- * more is subdivided, so its bend is in pad), a wrapped joint's values taken round its turn
- * (a chord within pad of the wrap point may cross it: the values beyond appear 2π away). A
- * joint whose chord leaves its range's turn is not bounded.
- * Not a proof. The self-motion q(t) solves J6 q' = −J7 (J7 = (0, z7) at a point of joint 7's
- * axis, fixed by T), so |q(t) − chord| ≤ K h²/8 with K ≥ |q''| = |J6⁻¹ J6' q'|; bounding
- * ‖J6⁻¹‖ over the cell from σ_min(J6) at an end and J6's Lipschitz constant L in q needs
- * σ_min² > 4 L h. On example-robot-data's Panda (lengths over 0.3 m, L = 17.4) at the 48 mrad
- * cell that held for none of 2,755 cells of 30 random poses (σ_min ≤ 0.47, median 0.17): that
- * route proves cells only ~100 times narrower (benchmarks/ik_panda.md, run of branch pan6). */
-static double cell_bound_upto(const double *prm, const Grid *g, int c, int b, const Bound *B, double limit) {
-    const double *qr = B->qr, *wt = B->wt;
-    double skip = -prm[PRM_SKIP], t0 = g->t[c], t1 = g->t[c + 1];
-    double gap = qr[6] < t0 ? t0 - qr[6] : qr[6] > t1 ? qr[6] - t1 : 0.0, lb = wt[6] * gap * gap;
-    if (lb > limit || !(g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip)) return lb;
-    double hc = t1 - t0, bend = 0.0, d[6];
+/* bend() of branch b over cell c from its turns d (6), the neighbours' turns computed here */
+static double cell_bend(const Grid *g, int c, int b, const double *d, double skip) {
+    double t0 = g->t[c], t1 = g->t[c + 1], hc = t1 - t0, bend = 0.0;
     const double *x0 = g->q + 56 * g->qi[c] + 7 * b, *x1 = g->q + 56 * g->qi[c + 1] + 7 * b;
-    for (int j = 0; j < 6; j++) d[j] = wrap_turn(x1[j] - x0[j]);
     int left = c > 0 && g->M[8 * (c - 1) + b] >= skip, right = c + 2 < g->n && g->M[8 * (c + 2) + b] >= skip;
     if (!left && !right)
         for (int j = 0; j < 6; j++) bend = dmax(bend, fabs(d[j]));
@@ -843,6 +827,38 @@ static double cell_bound_upto(const double *prm, const Grid *g, int c, int b, co
         const double *xr = g->q + 56 * g->qi[c + 2] + 7 * b;
         double r = hc / (g->t[c + 2] - t1);
         for (int j = 0; j < 6; j++) bend = dmax(bend, fabs(d[j] - wrap_turn(xr[j] - x1[j]) * r));
+    }
+    return bend;
+}
+
+/* A lower bound of D_b over cell c (points c, c + 1) under the scan's own smoothness
+ * assumption: q7 = t exactly; where branch b is computed at both ends, each joint within
+ * pad = smooth + (the cell's bend, as bend() reads it) of its chord (a cell whose joints bend
+ * more is subdivided, so its bend is in pad), a wrapped joint's values taken round its turn
+ * (a chord within pad of the wrap point may cross it: the values beyond appear 2π away). A
+ * joint whose chord leaves its range's turn is not bounded.
+ * Not a proof. The self-motion q(t) solves J6 q' = −J7 (J7 = (0, z7) at a point of joint 7's
+ * axis, fixed by T), so |q(t) − chord| ≤ K h²/8 with K ≥ |q''| = |J6⁻¹ J6' q'|; bounding
+ * ‖J6⁻¹‖ over the cell from σ_min(J6) at an end and J6's Lipschitz constant L in q needs
+ * σ_min² > 4 L h. On example-robot-data's Panda (lengths over 0.3 m, L = 17.4) at the 48 mrad
+ * cell that held for none of 2,755 cells of 30 random poses (σ_min ≤ 0.47, median 0.17): that
+ * route proves cells only ~100 times narrower (benchmarks/ik_panda.md, run of branch pan6).
+ * Where the caller has the cell's turns dk (6) and its bend (the values turns() and bend()
+ * give) they are read, else (dk NULL) computed here. Summed only until it exceeds limit. */
+static double chord_bound(const double *prm, const Grid *g, int c, int b, const Bound *B, double limit,
+                          const double *dk, double bend) {
+    const double *qr = B->qr, *wt = B->wt;
+    double skip = -prm[PRM_SKIP], t0 = g->t[c], t1 = g->t[c + 1];
+    double gap = qr[6] < t0 ? t0 - qr[6] : qr[6] > t1 ? qr[6] - t1 : 0.0, lb = wt[6] * gap * gap;
+    if (lb > limit || !(g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip)) return lb;
+    const double *x0 = g->q + 56 * g->qi[c] + 7 * b;
+    double d[6];
+    if (dk) {
+        memcpy(d, dk, sizeof(d));
+    } else {
+        const double *x1 = g->q + 56 * g->qi[c + 1] + 7 * b;
+        for (int j = 0; j < 6; j++) d[j] = wrap_turn(x1[j] - x0[j]);
+        bend = cell_bend(g, c, b, d, skip);
     }
     double pad = prm[PRM_SMOOTH] + bend;
     for (int j = 0; j < 6; j++) {
@@ -857,9 +873,9 @@ static double cell_bound_upto(const double *prm, const Grid *g, int c, int b, co
     return lb;
 }
 
-/* cell_bound_upto without a limit: the bound itself */
+/* chord_bound without a limit: the bound itself */
 static double cell_bound(const double *prm, const Grid *g, int c, int b, const Bound *B) {
-    return cell_bound_upto(prm, g, c, b, B, INFINITY);
+    return chord_bound(prm, g, c, b, B, INFINITY, NULL, 0.0);
 }
 
 /* the smallest cell_bound of branch b over cells c0 … c1 − 1 (a lower bound of D_b over
@@ -870,11 +886,15 @@ static double cells_bound(const double *prm, const Grid *g, int c0, int c1, int 
     return lb < INFINITY ? lb : 0.0;
 }
 
-/* cell c of branch b cannot hold a point nearer than the best so far */
-static int pruned(const double *prm, const Grid *g, int c, int b, const Bound *B) {
+/* cell c of branch b cannot hold a point nearer than the best so far (dk, bend: as chord_bound's) */
+static int pruned_by(const double *prm, const Grid *g, int c, int b, const Bound *B, const double *dk, double bend) {
     if (!B || c < 0 || c + 1 >= g->n) return 0;
     double limit = B->best * (1.0 + 1e-9) + 1e-12;
-    return cell_bound_upto(prm, g, c, b, B, limit) > limit;
+    return chord_bound(prm, g, c, b, B, limit, dk, bend) > limit;
+}
+
+static int pruned(const double *prm, const Grid *g, int c, int b, const Bound *B) {
+    return pruned_by(prm, g, c, b, B, NULL, 0.0);
 }
 
 static void clip_row(const double *prm, double *x);
@@ -971,7 +991,8 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B) {
                 if (in0 && in1) v = bend(g, d, c, b, skip, rl, rr);
                 else if ((in0 || in1) && isfinite(M0[b]) && isfinite(M1[b])) v = fabs(M1[b] - M0[b]);
                 /* only a branch that can raise the cell's pieces is asked whether nearest prunes it */
-                if (v > jump && v > smooth && !pruned(prm, g, c, b, B)) jump = v;
+                if (v > jump && v > smooth && !pruned_by(prm, g, c, b, B, in0 && in1 ? d + 48 * c + 6 * b : NULL, v))
+                    jump = v;
             }
             double pieces = dmin(ceil(jump / smooth), (double)subdiv);
             if (!(pieces > 1.0)) continue;
