@@ -197,17 +197,17 @@ def test_found_on_the_rounded_text(tmp_path, name):
     assert np.linalg.norm(ik.nearest(ik.arm.fk(q), q) - q) <= 1e-10
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: on pybullet's text, q2 and q3 1e-7 and 1e-6 inside their lower limits, q4 = -1e-5 "
-    "(next to the elbow's continuum), q_ref = q + 1 rad in q3: nearest answers 1.568 from q_ref "
-    "against q's 1.0 (the kernels of main and of this branch alike; found by the slow strategy). "
-    "intervals() holds the 1.8e-7 rad window round q7 = 0.6790546 and the search restricted to it "
-    "answers 0.926; nearest's pruned scan leaves it out: q3 and q5 turn by 0.08 rad across it, "
-    "beyond the pruning bound's chord pad",
-)
 def test_q2_q3_at_lower_limits_next_to_the_elbow_continuum(tmp_path):
-    """The answer of nearest is no farther from q_ref than q (to 1e-6, the tolerance at q4 = −1e-5)."""
+    """The answer of nearest is no farther from q_ref than q (to 1e-6, the tolerance at q4 = −1e-5).
+
+    On pybullet's text, q2 and q3 1e-7 and 1e-6 inside their lower limits, q4 = −1e-5 (next to
+    the elbow's continuum), q_ref = q + 1 rad in q3: the feasible window round q's q7 is
+    1.8e-7 rad wide, and q3, q5 turn by 0.08 rad across it. It lay in a cell between two of
+    the elbow event's tan-spaced points over which q3 and q5 turned by 0.84 rad (the points
+    are merged after the subdivision), where the hidden-window test's chord rates put its span
+    past the window: nearest answered 1.568 against q's 1.0. The cells next to the continua's
+    points are now subdivided once they are merged (:func:`planner.ik.panda.intervals.scan`).
+    """
     ik = _pybullet_ik(tmp_path)
     u = np.array([0.5, 0.5, 0.5, 0.5, 0.828125, 0.125, 0.6171875])
     q = seed_configuration(
@@ -215,6 +215,80 @@ def test_q2_q3_at_lower_limits_next_to_the_elbow_continuum(tmp_path):
     )
     q_ref = np.clip(q + np.eye(7)[2], ik.lower, ik.upper)
     assert np.linalg.norm(ik.nearest(ik.arm.fk(q), q_ref) - q_ref) <= np.linalg.norm(q - q_ref) + 1e-6
+
+
+@st.composite
+def lower_limits_by_the_elbow_seeds(draw):
+    """Draw (u (7,), low (7,), gap (7,), q4, step): the class of the case above.
+
+    q2 and q3 ``gap`` = 10^[−8, −5] rad inside their lower limits and maybe one of q1, q5, q6
+    too (low 1, else 0), q4 = −10^[−7, −4] (next to the elbow's continuum on pybullet's text),
+    the other joints at u ∈ [0.05, 0.95] of their ranges; q_ref = q + step in q3, step ∈ [0.3,
+    1] rad (into its range). Seeded samples of this family (300, the kernel before the cells
+    round the continua's points were subdivided): nearest farther than q or than a window's
+    own search on 4, none after.
+    """
+    u = np.array(draw(st.lists(st.floats(0.05, 0.95), min_size=7, max_size=7)))
+    low = np.zeros(7, dtype=int)
+    low[[1, 2]] = 1
+    extra = draw(st.sampled_from([None, 0, 4, 5]))
+    if extra is not None:
+        low[extra] = 1
+    gap = 10.0 ** np.array(draw(st.lists(st.floats(-8.0, -5.0), min_size=7, max_size=7)))
+    q4 = -(10.0 ** draw(st.floats(-7.0, -4.0)))
+    return u, low, gap, q4, draw(st.floats(0.3, 1.0))
+
+
+def check_windows(ik, q, q_ref) -> None:
+    """Check nearest(fk(q), q_ref) against q, the intervals' windows searched alone and a dense scan.
+
+    q's own q7 lies in ``intervals(T)`` (where q's joints are farther from their limits than
+    the closed form's error there, 1e-11/|q4| on the rounded text); the answer reproduces T
+    (Pinocchio's FK, 1e-9), is within the limits, and is no farther from q_ref than q, than
+    the nearest solution within each interval narrower than 1e-3 rad found by the search
+    restricted to it (its grid 200 cells across the interval: ``PandaIK._window_nearest``),
+    nor than any solution of the dense q7 scan (4001 points), to max(1e-8, 1e-11/|q4|) rad (at
+    most 1e-5: the closed form's error next to the elbow's continuum on the rounded text,
+    :func:`check_near_limits`).
+    """
+    T = ik.arm.fk(q)
+    tol = min(max(1e-8, 1e-11 / max(abs(q[3]), 1e-12)), 1e-5)
+    ivs = ik.intervals(T)
+    inside = np.delete(np.minimum(q - ik.lower, ik.upper - q), 3).min()
+    if inside >= 1e-11 / abs(q[3]):
+        assert any(lo - 1e-9 <= q[6] <= hi + 1e-9 for lo, hi in ivs), ("own q7 left out", q.tolist(), ivs)
+    s = ik.nearest(T, q_ref)
+    F = ik.arm.fk(s)
+    assert np.linalg.norm(F[:3, 3] - T[:3, 3]) <= 1e-9 and np.abs(F[:3, :3] - T[:3, :3]).max() <= 1e-9
+    assert np.all(s >= ik.lower) and np.all(s <= ik.upper)
+    d = float(np.linalg.norm(s - q_ref))
+    assert d <= float(np.linalg.norm(q - q_ref)) + tol, ("farther than q", q.tolist(), q_ref.tolist())
+    for lo, hi in ivs:
+        if hi - lo < 1e-3:
+            w = ik._window_nearest(T, q_ref, None, (lo, hi), 200)
+            assert w is None or d <= float(np.linalg.norm(w - q_ref)) + tol, ("window", lo, hi, q.tolist())
+    assert d <= dense_min(ik, T, q_ref, ik.lower[6], ik.upper[6], 4001) + tol, (q.tolist(), q_ref.tolist())
+
+
+@settings(FAST, max_examples=40)
+@given(case=lower_limits_by_the_elbow_seeds())
+def test_lower_limits_next_to_the_elbow_continuum(pybullet_ik, case):
+    """On pybullet's text, q2 and q3 (maybe q1, q5 or q6) on their lower limits, q4 −1e-7 … −1e-4.
+
+    :func:`check_windows` (the class of test_q2_q3_at_lower_limits_next_to_the_elbow_continuum).
+    """
+    u, low, gap, q4, step = case
+    ik = pybullet_ik
+    q = seed_configuration(ik, u, -low, gap)
+    q[3] = q4
+    check_windows(ik, q, np.clip(q + step * np.eye(7)[2], ik.lower, ik.upper))
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=lower_limits_by_the_elbow_seeds())
+def test_lower_limits_next_to_the_elbow_continuum_many(pybullet_ik, case):
+    test_lower_limits_next_to_the_elbow_continuum.hypothesis.inner_test(pybullet_ik, case)
 
 
 def test_own_q7_with_q2_and_q5_at_limits(tmp_path):

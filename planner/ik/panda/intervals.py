@@ -47,6 +47,13 @@ and never stop the evaluation. The method:
   neighbouring cells: a window can hide only where the joints do not move at a steady
   rate) and over the branches with M_b ≥ −SKIP at one end of the change of M_b;
   ``_ROUNDS`` rounds, each after the first on the cells within one cell of a new point;
+  once the events' points have joined the grid, again (``_ROUNDS`` rounds) on the cells
+  within one cell of a shoulder or elbow event's point: between the tan-spaced points the
+  joints still turn by up to π/16 and more where ε/k is wider than the points' cell, and a
+  window between two limits can sit there (q2, q3 1e-7 and 1e-6 inside their lower limits
+  and q4 = −1e-5: one of 1.8e-7 rad, across which q3 and q5 turn by 0.08 rad, inside a
+  cell of 2.7e-6 rad over which they turned by 0.84 rad and q2's margin rose and fell
+  again, so that the chord rates put the window's span past it);
 * **hidden windows** — around every grid extremum of M_b that could cross 0 within its two
   cells (|M_b| ≤ 2 × its steeper slope × its wider cell; the first and last points, with
   one neighbour, within their one cell), a golden-section search for the extremum; and
@@ -389,8 +396,9 @@ def _bend(t: np.ndarray, q: np.ndarray, live: np.ndarray) -> np.ndarray:
     return np.where(left | right, out, np.abs(d).max(axis=-1))
 
 
-def _subdivide(p, R7, P7, t, q, M):
-    fresh = None  # after a round, the points it added
+def _subdivide(p, R7, P7, t, q, M, fresh=None):
+    # fresh: the points whose neighbouring cells the first round examines (None: every cell);
+    # after a round, the points it added
     for _ in range(_ROUNDS):
         live = M >= -SKIP
         both = live[:-1] & live[1:]
@@ -572,15 +580,16 @@ def scan(p: PandaParams, R7: np.ndarray, P7: np.ndarray, *, window=None, n_grid:
     t = _grid(p, R7, P7, a, b, n_grid) if b > a else np.array([a])
     q, M = evaluate(p, R7, P7, t)
     t, q, M = _subdivide(p, R7, P7, t, q, M)
-    pole = np.concatenate(
-        [shoulder_events(p, R7, P7, t, q, M), elbow_events(p, R7, P7, t), psi_events(p, R7, P7, t, M)]
-    )
+    cont = np.concatenate([shoulder_events(p, R7, P7, t, q, M), elbow_events(p, R7, P7, t)])
+    pole = np.concatenate([cont, psi_events(p, R7, P7, t, M)])
     if pole.size:
         qe, Me = evaluate(p, R7, P7, pole)
         order = np.argsort(np.concatenate([t, pole]), kind="stable")
         t = np.concatenate([t, pole])[order]
         q = np.concatenate([q, qe])[order]
         M = np.concatenate([M, Me])[order]
+    if cont.size:  # the cells round the continua's points, subdivided as the grid's were
+        t, q, M = _subdivide(p, R7, P7, t, q, M, fresh=np.isin(t, cont))
     extra = _hidden(p, R7, P7, t, q, M)
     if extra.size:
         qe, Me = evaluate(p, R7, P7, extra)

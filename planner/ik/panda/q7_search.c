@@ -960,12 +960,24 @@ static int build_grid_pruned(const double *prm, const Pose *P, double a, double 
 /* intervals._subdivide: a cell is cut into min(⌈Δ/smooth⌉, subdiv) cells when Δ > smooth,
  * Δ the largest over the branches computed at both its ends (M_b ≥ −skip) of their bend,
  * and over the branches computed at one end of their change of M_b; `rounds` rounds, each
- * after the first on the cells within one cell of a point the last one added */
-static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B) {
+ * after the first on the cells within one cell of a point the last one added; with seed (the
+ * sorted values n_seed, grid points) the first too, on the cells within one cell of one of
+ * them (run_scan: the continua's event points, once merged) */
+/* the grid points (g->n flags, calloc'd; NULL out of memory) that are among the sorted values v (m) */
+static unsigned char *mark_fresh(const Grid *g, const double *v, int m) {
+    unsigned char *fresh = calloc((size_t)g->n, 1);
+    for (int i = 0, k = 0; fresh && i < g->n && k < m; i++) { /* both sorted */
+        while (k < m && v[k] < g->t[i]) k++;
+        fresh[i] = k < m && v[k] == g->t[i];
+    }
+    return fresh;
+}
+
+static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B, const double *seed, int n_seed) {
     double smooth = prm[PRM_SMOOTH], skip = -prm[PRM_SKIP];
     int subdiv = (int)prm[PRM_SUBDIV], rounds = (int)prm[PRM_ROUNDS];
-    unsigned char *fresh = NULL; /* after a round, the points it added */
-    int okay = 1;
+    unsigned char *fresh = seed ? mark_fresh(g, seed, n_seed) : NULL; /* after a round, the points it added */
+    int okay = !seed || fresh;
     for (int r = 0; r < rounds && okay; r++) {
         int n = g->n;
         Vec add = {0, 0, NULL};
@@ -1008,12 +1020,8 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B) {
         if (okay && n_add) {
             qsort(add.v, n_add, sizeof(double), cmp_double);
             okay = grid_merge(prm, P, g, add.v, n_add);
-            fresh = okay ? calloc((size_t)g->n, 1) : NULL;
+            fresh = okay ? mark_fresh(g, add.v, n_add) : NULL;
             okay = okay && fresh;
-            for (int i = 0, k = 0; okay && i < g->n && k < n_add; i++) { /* both sorted */
-                while (k < n_add && add.v[k] < g->t[i]) k++;
-                fresh[i] = k < n_add && add.v[k] == g->t[i];
-            }
         }
         free(add.v);
         if (okay && n_add) tighten(prm, g, B);
@@ -1555,12 +1563,21 @@ static int run_scan(const double *prm, const Pose *P, double a, double b, int n_
     Vec extra = {0, 0, NULL};
     Vec pole = {0, 0, NULL};
     int okay = B ? build_grid_pruned(prm, P, a, b, n_grid, &sc->g, B) : build_grid(prm, P, a, b, n_grid, &sc->g);
-    okay = okay && subdivide(prm, P, &sc->g, B) && shoulder_events(prm, P, &sc->g, &pole) &&
-           elbow_events(prm, P, &sc->g, &pole) && psi_events(prm, P, &sc->g, &pole, B);
+    okay = okay && subdivide(prm, P, &sc->g, B, NULL, 0) && shoulder_events(prm, P, &sc->g, &pole) &&
+           elbow_events(prm, P, &sc->g, &pole);
+    /* the continua's points (the first n_cont of pole) are subdivided round once merged */
+    int n_cont = pole.n;
+    double *cont = okay && n_cont ? malloc((size_t)n_cont * sizeof(double)) : NULL;
+    okay = okay && (!n_cont || cont) && psi_events(prm, P, &sc->g, &pole, B);
     if (okay && pole.n) {
+        if (n_cont) {
+            memcpy(cont, pole.v, (size_t)n_cont * sizeof(double));
+            qsort(cont, n_cont, sizeof(double), cmp_double);
+        }
         qsort(pole.v, pole.n, sizeof(double), cmp_double);
-        okay = grid_merge(prm, P, &sc->g, pole.v, pole.n);
+        okay = grid_merge(prm, P, &sc->g, pole.v, pole.n) && (!n_cont || subdivide(prm, P, &sc->g, B, cont, n_cont));
     }
+    free(cont);
     free(pole.v);
     okay = okay && hidden(prm, P, &sc->g, &extra, B);
     if (okay && extra.n) {
