@@ -1707,6 +1707,14 @@ static int split_shoulder(const double *prm, double total, double r1, double r3,
     return found;
 }
 
+/* |sin q2| < split (PandaIK._split's test of a singular shoulder), sin computed only where it
+ * can hold: on [2 split, π − 2 split] |sin q2| ≥ sin(2 split) > 1.27 split (sin is concave there) */
+static inline int singular_q2(const double *prm, double q2) {
+    double s = prm[PRM_SPLIT], a = fabs(q2);
+    if (a >= 2.0 * s && a <= PI - 2.0 * s) return 0;
+    return fabs(sin(q2)) < s;
+}
+
 static void clip_row(const double *prm, double *x) {
     for (int j = 0; j < 7; j++) x[j] = clamp(x[j], prm[PRM_LO + j], prm[PRM_HI + j]);
 }
@@ -1716,7 +1724,7 @@ static void clip_row(const double *prm, double *x) {
  * result passes check_one */
 static void split_row(const double *prm, const Pose *P, const double *T, double defect, double *x, const double *qr,
                       const double *wt) {
-    if (!(fabs(sin(x[1])) < prm[PRM_SPLIT])) return;
+    if (!singular_q2(prm, x[1])) return;
     double y[7], q1 = 0.0, q3 = 0.0;
     memcpy(y, x, sizeof(y));
     double r1 = qr ? qr[0] : 0.0, r3 = qr ? qr[2] : 0.0, w1 = wt ? wt[0] : 1.0, w3 = wt ? wt[2] : 1.0;
@@ -1743,7 +1751,7 @@ static double free_dist(const double *prm, const Pose *P, const Elbow *E, double
     plane_rows(prm, P, E, psi, rows);
     memcpy(x, rows + 7 * is, 7 * sizeof(double));
     double q1, q3; /* a singular shoulder too: its split nearest to qr */
-    if (fabs(sin(x[1])) < prm[PRM_SPLIT] && split_shoulder(prm, x[0] + x[2], qr[0], qr[2], wt[0], wt[2], &q1, &q3))
+    if (singular_q2(prm, x[1]) && split_shoulder(prm, x[0] + x[2], qr[0], qr[2], wt[0], wt[2], &q1, &q3))
         x[0] = q1, x[2] = q3;
     for (int j = 0; j < 6; j++)
         if (!(jmargin(prm, j, x[j]) >= 0)) return INFINITY;
@@ -1953,7 +1961,7 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
                 dnext = dist2(x, qr, wt); /* from the unclipped angles, as the reference's grid */
                 clip_row(prm, x);
                 consider(&best, dist2(x, qr, wt), g->t[i], br, x);
-                if (fabs(sin(x[1])) < prm[PRM_SPLIT]) { /* a shoulder event, split as the answer will be */
+                if (singular_q2(prm, x[1])) { /* a shoulder event, split as the answer will be */
                     split_row(prm, &P, T, defect, x, qr, wt);
                     consider(&best, dist2(x, qr, wt), g->t[i], br, x);
                 }
