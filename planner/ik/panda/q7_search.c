@@ -910,8 +910,8 @@ static void tighten(const double *prm, const Grid *g, Bound *B) {
         for (int b = 0; b < 8; b++) {
             if (!(g->M[8 * i + b] >= 0)) continue;
             const double *x = g->q + 56 * g->qi[i] + 7 * b;
-            double v = 0.0; /* dist2 of the clipped row */
-            for (int j = 0; j < 7; j++) {
+            double v = 0.0; /* dist2 of the clipped row, summed while it can lower best */
+            for (int j = 0; j < 7 && v < B->best; j++) {
                 double y = clamp(x[j], lo[j], hi[j]);
                 v += wt[j] * (y - qr[j]) * (y - qr[j]);
             }
@@ -1219,11 +1219,11 @@ static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out, con
         const double *Ml = g->M + 8 * il, *Mc = g->M + 8 * c, *Mr = g->M + 8 * ir;
         for (int b = 0; b < 8; b++) {
             double ml = Ml[b], mc = Mc[b], mr = Mr[b];
-            if (!(isfinite(ml) && isfinite(mc) && isfinite(mr))) continue;
             double sign; /* a local extremum of M_b of the other feasibility's side first (no division) */
             if (mc < 0 && mc >= ml && mc >= mr) sign = 1.0;
             else if (mc >= 0 && mc <= ml && mc <= mr) sign = -1.0;
             else continue;
+            if (!(isfinite(ml) && isfinite(mc) && isfinite(mr))) continue;
             /* how far M_b can get from mc within the window at the steeper of its slopes */
             double slope = dmax(fabs(mc - ml) / hl, fabs(mc - mr) / hr);
             if (!(fabs(mc) <= 2.0 * (slope * dmax(hl, hr)))) continue;
@@ -1517,8 +1517,9 @@ static int psi_events(const double *prm, const Pose *P, const Grid *g, Vec *out,
         return 0;
     }
     for (int i = 0; i < m; i++) {
-        live[i] = 0;
-        for (int b = 0; b < 8; b++) live[i] |= (g->M[8 * i + b] >= skip) << (b / 4);
+        const double *Mi = g->M + 8 * i;
+        live[i] = (Mi[0] >= skip || Mi[1] >= skip || Mi[2] >= skip || Mi[3] >= skip) |
+                  (Mi[4] >= skip || Mi[5] >= skip || Mi[6] >= skip || Mi[7] >= skip) << 1;
     }
     for (int i = 0; i < m; i++) {
         int near = live[i] | (i > 0 ? live[i - 1] : 0) | (i + 1 < m ? live[i + 1] : 0);
@@ -1956,11 +1957,15 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
         for (int i = 0; i <= M; i++) {
             double dnext = INFINITY;
             if (i < M && g->M[8 * i + br] >= 0) {
-                double x[7];
-                memcpy(x, g->q + 56 * g->qi[i] + 7 * br, sizeof(x));
-                dnext = dist2(x, qr, wt); /* from the unclipped angles, as the reference's grid */
-                clip_row(prm, x);
-                consider(&best, dist2(x, qr, wt), g->t[i], br, x);
+                double x[7], dc = 0.0;
+                const double *row = g->q + 56 * g->qi[i] + 7 * br;
+                dnext = 0.0; /* from the unclipped angles, as the reference's grid; dc from the clipped */
+                for (int j = 0; j < 7; j++) {
+                    x[j] = clamp(row[j], prm[PRM_LO + j], prm[PRM_HI + j]);
+                    dnext += wt[j] * (row[j] - qr[j]) * (row[j] - qr[j]);
+                    dc += wt[j] * (x[j] - qr[j]) * (x[j] - qr[j]);
+                }
+                consider(&best, dc, g->t[i], br, x);
                 if (singular_q2(prm, x[1])) { /* a shoulder event, split as the answer will be */
                     split_row(prm, &P, T, defect, x, qr, wt);
                     consider(&best, dist2(x, qr, wt), g->t[i], br, x);
