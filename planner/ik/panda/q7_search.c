@@ -811,26 +811,10 @@ static double wrapped_gap(double r, double lo, double hi, double base) {
     return g;
 }
 
-/* A lower bound of D_b over cell c (points c, c + 1) under the scan's own smoothness
- * assumption: q7 = t exactly; where branch b is computed at both ends, each joint within
- * pad = smooth + (the cell's bend, as bend() reads it) of its chord (a cell whose joints bend
- * more is subdivided, so its bend is in pad), a wrapped joint's values taken round its turn
- * (a chord within pad of the wrap point may cross it: the values beyond appear 2π away). A
- * joint whose chord leaves its range's turn is not bounded.
- * Not a proof. The self-motion q(t) solves J6 q' = −J7 (J7 = (0, z7) at a point of joint 7's
- * axis, fixed by T), so |q(t) − chord| ≤ K h²/8 with K ≥ |q''| = |J6⁻¹ J6' q'|; bounding
- * ‖J6⁻¹‖ over the cell from σ_min(J6) at an end and J6's Lipschitz constant L in q needs
- * σ_min² > 4 L h. On example-robot-data's Panda (lengths over 0.3 m, L = 17.4) at the 48 mrad
- * cell that held for none of 2,755 cells of 30 random poses (σ_min ≤ 0.47, median 0.17): that
- * route proves cells only ~100 times narrower (benchmarks/ik_panda.md, run of branch pan6). */
-static double cell_bound_upto(const double *prm, const Grid *g, int c, int b, const Bound *B, double limit) {
-    const double *qr = B->qr, *wt = B->wt;
-    double skip = -prm[PRM_SKIP], t0 = g->t[c], t1 = g->t[c + 1];
-    double gap = qr[6] < t0 ? t0 - qr[6] : qr[6] > t1 ? qr[6] - t1 : 0.0, lb = wt[6] * gap * gap;
-    if (lb > limit || !(g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip)) return lb;
-    double hc = t1 - t0, bend = 0.0, d[6];
+/* bend() of branch b over cell c from its turns d (6), the neighbours' turns computed here */
+static double cell_bend(const Grid *g, int c, int b, const double *d, double skip) {
+    double t0 = g->t[c], t1 = g->t[c + 1], hc = t1 - t0, bend = 0.0;
     const double *x0 = g->q + 56 * g->qi[c] + 7 * b, *x1 = g->q + 56 * g->qi[c + 1] + 7 * b;
-    for (int j = 0; j < 6; j++) d[j] = wrap_turn(x1[j] - x0[j]);
     int left = c > 0 && g->M[8 * (c - 1) + b] >= skip, right = c + 2 < g->n && g->M[8 * (c + 2) + b] >= skip;
     if (!left && !right)
         for (int j = 0; j < 6; j++) bend = dmax(bend, fabs(d[j]));
@@ -843,6 +827,38 @@ static double cell_bound_upto(const double *prm, const Grid *g, int c, int b, co
         const double *xr = g->q + 56 * g->qi[c + 2] + 7 * b;
         double r = hc / (g->t[c + 2] - t1);
         for (int j = 0; j < 6; j++) bend = dmax(bend, fabs(d[j] - wrap_turn(xr[j] - x1[j]) * r));
+    }
+    return bend;
+}
+
+/* A lower bound of D_b over cell c (points c, c + 1) under the scan's own smoothness
+ * assumption: q7 = t exactly; where branch b is computed at both ends, each joint within
+ * pad = smooth + (the cell's bend, as bend() reads it) of its chord (a cell whose joints bend
+ * more is subdivided, so its bend is in pad), a wrapped joint's values taken round its turn
+ * (a chord within pad of the wrap point may cross it: the values beyond appear 2π away). A
+ * joint whose chord leaves its range's turn is not bounded.
+ * Not a proof. The self-motion q(t) solves J6 q' = −J7 (J7 = (0, z7) at a point of joint 7's
+ * axis, fixed by T), so |q(t) − chord| ≤ K h²/8 with K ≥ |q''| = |J6⁻¹ J6' q'|; bounding
+ * ‖J6⁻¹‖ over the cell from σ_min(J6) at an end and J6's Lipschitz constant L in q needs
+ * σ_min² > 4 L h. On example-robot-data's Panda (lengths over 0.3 m, L = 17.4) at the 48 mrad
+ * cell that held for none of 2,755 cells of 30 random poses (σ_min ≤ 0.47, median 0.17): that
+ * route proves cells only ~100 times narrower (benchmarks/ik_panda.md, run of branch pan6).
+ * Where the caller has the cell's turns dk (6) and its bend (the values turns() and bend()
+ * give) they are read, else (dk NULL) computed here. Summed only until it exceeds limit. */
+static double chord_bound(const double *prm, const Grid *g, int c, int b, const Bound *B, double limit,
+                          const double *dk, double bend) {
+    const double *qr = B->qr, *wt = B->wt;
+    double skip = -prm[PRM_SKIP], t0 = g->t[c], t1 = g->t[c + 1];
+    double gap = qr[6] < t0 ? t0 - qr[6] : qr[6] > t1 ? qr[6] - t1 : 0.0, lb = wt[6] * gap * gap;
+    if (lb > limit || !(g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip)) return lb;
+    const double *x0 = g->q + 56 * g->qi[c] + 7 * b;
+    double d[6];
+    if (dk) {
+        memcpy(d, dk, sizeof(d));
+    } else {
+        const double *x1 = g->q + 56 * g->qi[c + 1] + 7 * b;
+        for (int j = 0; j < 6; j++) d[j] = wrap_turn(x1[j] - x0[j]);
+        bend = cell_bend(g, c, b, d, skip);
     }
     double pad = prm[PRM_SMOOTH] + bend;
     for (int j = 0; j < 6; j++) {
@@ -857,9 +873,9 @@ static double cell_bound_upto(const double *prm, const Grid *g, int c, int b, co
     return lb;
 }
 
-/* cell_bound_upto without a limit: the bound itself */
+/* chord_bound without a limit: the bound itself */
 static double cell_bound(const double *prm, const Grid *g, int c, int b, const Bound *B) {
-    return cell_bound_upto(prm, g, c, b, B, INFINITY);
+    return chord_bound(prm, g, c, b, B, INFINITY, NULL, 0.0);
 }
 
 /* the smallest cell_bound of branch b over cells c0 … c1 − 1 (a lower bound of D_b over
@@ -870,11 +886,15 @@ static double cells_bound(const double *prm, const Grid *g, int c0, int c1, int 
     return lb < INFINITY ? lb : 0.0;
 }
 
-/* cell c of branch b cannot hold a point nearer than the best so far */
-static int pruned(const double *prm, const Grid *g, int c, int b, const Bound *B) {
+/* cell c of branch b cannot hold a point nearer than the best so far (dk, bend: as chord_bound's) */
+static int pruned_by(const double *prm, const Grid *g, int c, int b, const Bound *B, const double *dk, double bend) {
     if (!B || c < 0 || c + 1 >= g->n) return 0;
     double limit = B->best * (1.0 + 1e-9) + 1e-12;
-    return cell_bound_upto(prm, g, c, b, B, limit) > limit;
+    return chord_bound(prm, g, c, b, B, limit, dk, bend) > limit;
+}
+
+static int pruned(const double *prm, const Grid *g, int c, int b, const Bound *B) {
+    return pruned_by(prm, g, c, b, B, NULL, 0.0);
 }
 
 static void clip_row(const double *prm, double *x);
@@ -890,8 +910,8 @@ static void tighten(const double *prm, const Grid *g, Bound *B) {
         for (int b = 0; b < 8; b++) {
             if (!(g->M[8 * i + b] >= 0)) continue;
             const double *x = g->q + 56 * g->qi[i] + 7 * b;
-            double v = 0.0; /* dist2 of the clipped row */
-            for (int j = 0; j < 7; j++) {
+            double v = 0.0; /* dist2 of the clipped row, summed while it can lower best */
+            for (int j = 0; j < 7 && v < B->best; j++) {
                 double y = clamp(x[j], lo[j], hi[j]);
                 v += wt[j] * (y - qr[j]) * (y - qr[j]);
             }
@@ -940,12 +960,24 @@ static int build_grid_pruned(const double *prm, const Pose *P, double a, double 
 /* intervals._subdivide: a cell is cut into min(⌈Δ/smooth⌉, subdiv) cells when Δ > smooth,
  * Δ the largest over the branches computed at both its ends (M_b ≥ −skip) of their bend,
  * and over the branches computed at one end of their change of M_b; `rounds` rounds, each
- * after the first on the cells within one cell of a point the last one added */
-static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B) {
+ * after the first on the cells within one cell of a point the last one added; with seed (the
+ * sorted values n_seed, grid points) the first too, on the cells within one cell of one of
+ * them (run_scan: the continua's event points, once merged) */
+/* the grid points (g->n flags, calloc'd; NULL out of memory) that are among the sorted values v (m) */
+static unsigned char *mark_fresh(const Grid *g, const double *v, int m) {
+    unsigned char *fresh = calloc((size_t)g->n, 1);
+    for (int i = 0, k = 0; fresh && i < g->n && k < m; i++) { /* both sorted */
+        while (k < m && v[k] < g->t[i]) k++;
+        fresh[i] = k < m && v[k] == g->t[i];
+    }
+    return fresh;
+}
+
+static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B, const double *seed, int n_seed) {
     double smooth = prm[PRM_SMOOTH], skip = -prm[PRM_SKIP];
     int subdiv = (int)prm[PRM_SUBDIV], rounds = (int)prm[PRM_ROUNDS];
-    unsigned char *fresh = NULL; /* after a round, the points it added */
-    int okay = 1;
+    unsigned char *fresh = seed ? mark_fresh(g, seed, n_seed) : NULL; /* after a round, the points it added */
+    int okay = !seed || fresh;
     for (int r = 0; r < rounds && okay; r++) {
         int n = g->n;
         Vec add = {0, 0, NULL};
@@ -971,7 +1003,8 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B) {
                 if (in0 && in1) v = bend(g, d, c, b, skip, rl, rr);
                 else if ((in0 || in1) && isfinite(M0[b]) && isfinite(M1[b])) v = fabs(M1[b] - M0[b]);
                 /* only a branch that can raise the cell's pieces is asked whether nearest prunes it */
-                if (v > jump && v > smooth && !pruned(prm, g, c, b, B)) jump = v;
+                if (v > jump && v > smooth && !pruned_by(prm, g, c, b, B, in0 && in1 ? d + 48 * c + 6 * b : NULL, v))
+                    jump = v;
             }
             double pieces = dmin(ceil(jump / smooth), (double)subdiv);
             if (!(pieces > 1.0)) continue;
@@ -987,12 +1020,8 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B) {
         if (okay && n_add) {
             qsort(add.v, n_add, sizeof(double), cmp_double);
             okay = grid_merge(prm, P, g, add.v, n_add);
-            fresh = okay ? calloc((size_t)g->n, 1) : NULL;
+            fresh = okay ? mark_fresh(g, add.v, n_add) : NULL;
             okay = okay && fresh;
-            for (int i = 0, k = 0; okay && i < g->n && k < n_add; i++) { /* both sorted */
-                while (k < n_add && add.v[k] < g->t[i]) k++;
-                fresh[i] = k < n_add && add.v[k] == g->t[i];
-            }
         }
         free(add.v);
         if (okay && n_add) tighten(prm, g, B);
@@ -1190,11 +1219,11 @@ static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out, con
         const double *Ml = g->M + 8 * il, *Mc = g->M + 8 * c, *Mr = g->M + 8 * ir;
         for (int b = 0; b < 8; b++) {
             double ml = Ml[b], mc = Mc[b], mr = Mr[b];
-            if (!(isfinite(ml) && isfinite(mc) && isfinite(mr))) continue;
             double sign; /* a local extremum of M_b of the other feasibility's side first (no division) */
             if (mc < 0 && mc >= ml && mc >= mr) sign = 1.0;
             else if (mc >= 0 && mc <= ml && mc <= mr) sign = -1.0;
             else continue;
+            if (!(isfinite(ml) && isfinite(mc) && isfinite(mr))) continue;
             /* how far M_b can get from mc within the window at the steeper of its slopes */
             double slope = dmax(fabs(mc - ml) / hl, fabs(mc - mr) / hr);
             if (!(fabs(mc) <= 2.0 * (slope * dmax(hl, hr)))) continue;
@@ -1233,14 +1262,24 @@ static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out, con
     return 1;
 }
 
-/* the feasible end of the bracket (a feasible, b not, either order) of branch br, to
- * |b − a| < end_tol: Illinois regula falsi on M_b, bisection where M_b is not finite or two
- * steps did not halve the bracket, and a probe end_tol/2 across a secant point that moved
- * its end by less than 1% of the bracket (the secant has converged from one side). The
- * reference, intervals._bisect, bisects: the same change of sign. */
-static double bisect_end(const double *prm, const Pose *P, double a, double b, int br) {
-    double tol = prm[PRM_END_TOL];
-    double fa = margin_at(prm, P, a, br), fb = margin_at(prm, P, b, br);
+/* M_br at q7 = t, and where ≥ 0 branch br's row (7) into row */
+static double margin_row(const double *prm, const Pose *P, double t, int br, double *row) {
+    double q[56], M[8];
+    point(prm, P, t, 0, br, q, M);
+    if (M[br] >= 0) memcpy(row, q + 7 * br, 7 * sizeof(double));
+    return M[br];
+}
+
+/* the feasible end of the bracket between grid points i (feasible) and j (not) of branch br,
+ * to |b − a| < end_tol, and its row into row (7): Illinois regula falsi on M_b from the grid's
+ * values at both, bisection where M_b is not finite or two steps did not halve the bracket, and
+ * a probe end_tol/2 across a secant point that moved its end by less than 1% of the bracket
+ * (the secant has converged from one side). The reference, intervals._bisect, bisects: the
+ * same change of sign. */
+static double bisect_end(const double *prm, const Pose *P, const Grid *g, int i, int j, int br, double *row) {
+    double tol = prm[PRM_END_TOL], a = g->t[i], b = g->t[j];
+    double fa = g->M[8 * i + br], fb = g->M[8 * j + br];
+    memcpy(row, g->q + 56 * g->qi[i] + 7 * br, 7 * sizeof(double));
     int side = 0;
     double w1 = INFINITY, w2 = INFINITY; /* the bracket's width one and two steps before */
     for (int it = 0; it < 200; it++) {
@@ -1251,7 +1290,7 @@ static double bisect_end(const double *prm, const Pose *P, double a, double b, i
         w2 = w1;
         w1 = w;
         if (secant) c = clamp(b - fb * (b - a) / (fb - fa), dmin(a, b) + 0.25 * tol, dmax(a, b) - 0.25 * tol);
-        double fc = margin_at(prm, P, c, br);
+        double fc = margin_row(prm, P, c, br, row);
         if (fc >= 0) {
             int small = secant && fabs(c - a) < 0.01 * w;
             a = c;
@@ -1259,7 +1298,7 @@ static double bisect_end(const double *prm, const Pose *P, double a, double b, i
             if (side == 1) fb *= 0.5;
             side = 1;
             if (small) { /* probe just across a */
-                double p = a + (b > a ? 0.5 : -0.5) * tol, fp = margin_at(prm, P, p, br);
+                double p = a + (b > a ? 0.5 : -0.5) * tol, fp = margin_row(prm, P, p, br, row);
                 if (fp >= 0) a = p, fa = fp;
                 else b = p, fb = fp;
             }
@@ -1270,7 +1309,7 @@ static double bisect_end(const double *prm, const Pose *P, double a, double b, i
             if (side == -1) fa *= 0.5;
             side = -1;
             if (small) { /* probe just across b */
-                double p = b + (a > b ? 0.5 : -0.5) * tol, fp = margin_at(prm, P, p, br);
+                double p = b + (a > b ? 0.5 : -0.5) * tol, fp = margin_row(prm, P, p, br, row);
                 if (fp >= 0) a = p, fa = fp;
                 else b = p, fb = fp;
             }
@@ -1279,17 +1318,18 @@ static double bisect_end(const double *prm, const Pose *P, double a, double b, i
     return a;
 }
 
-/* the scan: grid, refined; per-branch intervals iv[b] (pairs) with counts niv[b] */
+/* the scan: grid, refined; per-branch intervals iv[b] (pairs) with counts niv[b], and the row
+ * (7) of branch b at each end in rows (iv's layout × 7) */
 typedef struct {
     Grid g;
-    double *iv;
+    double *iv, *rows;
     int niv[8], cap_iv;
 } Scan;
 
 static void scan_free(Scan *sc) {
     WORK = sc->g; /* back to the workspace, grown */
     free(sc->iv);
-    sc->iv = NULL;
+    sc->iv = sc->rows = NULL;
 }
 
 /* intervals._pole_rd: r = (r13, r23) = sin q2 (cos q1, sin q1) of branch b (s = +1) at x, and
@@ -1477,8 +1517,9 @@ static int psi_events(const double *prm, const Pose *P, const Grid *g, Vec *out,
         return 0;
     }
     for (int i = 0; i < m; i++) {
-        live[i] = 0;
-        for (int b = 0; b < 8; b++) live[i] |= (g->M[8 * i + b] >= skip) << (b / 4);
+        const double *Mi = g->M + 8 * i;
+        live[i] = (Mi[0] >= skip || Mi[1] >= skip || Mi[2] >= skip || Mi[3] >= skip) |
+                  (Mi[4] >= skip || Mi[5] >= skip || Mi[6] >= skip || Mi[7] >= skip) << 1;
     }
     for (int i = 0; i < m; i++) {
         int near = live[i] | (i > 0 ? live[i - 1] : 0) | (i + 1 < m ? live[i + 1] : 0);
@@ -1523,12 +1564,21 @@ static int run_scan(const double *prm, const Pose *P, double a, double b, int n_
     Vec extra = {0, 0, NULL};
     Vec pole = {0, 0, NULL};
     int okay = B ? build_grid_pruned(prm, P, a, b, n_grid, &sc->g, B) : build_grid(prm, P, a, b, n_grid, &sc->g);
-    okay = okay && subdivide(prm, P, &sc->g, B) && shoulder_events(prm, P, &sc->g, &pole) &&
-           elbow_events(prm, P, &sc->g, &pole) && psi_events(prm, P, &sc->g, &pole, B);
+    okay = okay && subdivide(prm, P, &sc->g, B, NULL, 0) && shoulder_events(prm, P, &sc->g, &pole) &&
+           elbow_events(prm, P, &sc->g, &pole);
+    /* the continua's points (the first n_cont of pole) are subdivided round once merged */
+    int n_cont = pole.n;
+    double *cont = okay && n_cont ? malloc((size_t)n_cont * sizeof(double)) : NULL;
+    okay = okay && (!n_cont || cont) && psi_events(prm, P, &sc->g, &pole, B);
     if (okay && pole.n) {
+        if (n_cont) {
+            memcpy(cont, pole.v, (size_t)n_cont * sizeof(double));
+            qsort(cont, n_cont, sizeof(double), cmp_double);
+        }
         qsort(pole.v, pole.n, sizeof(double), cmp_double);
-        okay = grid_merge(prm, P, &sc->g, pole.v, pole.n);
+        okay = grid_merge(prm, P, &sc->g, pole.v, pole.n) && (!n_cont || subdivide(prm, P, &sc->g, B, cont, n_cont));
     }
+    free(cont);
     free(pole.v);
     okay = okay && hidden(prm, P, &sc->g, &extra, B);
     if (okay && extra.n) {
@@ -1542,18 +1592,30 @@ static int run_scan(const double *prm, const Pose *P, double a, double b, int n_
     for (int b = 0; b < 8; b++)
         for (int i = 0; i < g->n; i++) runs += g->M[8 * i + b] >= 0 && !(i > 0 && g->M[8 * (i - 1) + b] >= 0);
     sc->cap_iv = runs + 1;
-    sc->iv = malloc((size_t)8 * sc->cap_iv * 2 * sizeof(double));
+    sc->iv = malloc((size_t)8 * sc->cap_iv * 2 * 8 * sizeof(double));
     if (!sc->iv) return 0;
+    sc->rows = sc->iv + (size_t)8 * sc->cap_iv * 2;
     for (int b = 0; b < 8; b++) {
-        double *iv = sc->iv + (size_t)2 * sc->cap_iv * b;
+        double *iv = sc->iv + (size_t)2 * sc->cap_iv * b, *rows = sc->rows + (size_t)14 * sc->cap_iv * b;
         int n = 0, M = g->n;
         for (int i = 0; i < M; i++) {
             if (!(g->M[8 * i + b] >= 0) || (i > 0 && g->M[8 * (i - 1) + b] >= 0)) continue;
             int e = i;
             while (e + 1 < M && g->M[8 * (e + 1) + b] >= 0) e++;
             /* an end in a cell nearest has pruned stays on its feasible grid point */
-            iv[2 * n] = i > 0 && !pruned(prm, g, i - 1, b, B) ? bisect_end(prm, P, g->t[i], g->t[i - 1], b) : g->t[i];
-            iv[2 * n + 1] = e < M - 1 && !pruned(prm, g, e, b, B) ? bisect_end(prm, P, g->t[e], g->t[e + 1], b) : g->t[e];
+            double *r0 = rows + 14 * n, *r1 = r0 + 7;
+            if (i > 0 && !pruned(prm, g, i - 1, b, B)) {
+                iv[2 * n] = bisect_end(prm, P, g, i, i - 1, b, r0);
+            } else {
+                iv[2 * n] = g->t[i];
+                memcpy(r0, g->q + 56 * g->qi[i] + 7 * b, 7 * sizeof(double));
+            }
+            if (e < M - 1 && !pruned(prm, g, e, b, B)) {
+                iv[2 * n + 1] = bisect_end(prm, P, g, e, e + 1, b, r1);
+            } else {
+                iv[2 * n + 1] = g->t[e];
+                memcpy(r1, g->q + 56 * g->qi[e] + 7 * b, 7 * sizeof(double));
+            }
             n++;
             i = e;
         }
@@ -1646,6 +1708,14 @@ static int split_shoulder(const double *prm, double total, double r1, double r3,
     return found;
 }
 
+/* |sin q2| < split (PandaIK._split's test of a singular shoulder), sin computed only where it
+ * can hold: on [2 split, π − 2 split] |sin q2| ≥ sin(2 split) > 1.27 split (sin is concave there) */
+static inline int singular_q2(const double *prm, double q2) {
+    double s = prm[PRM_SPLIT], a = fabs(q2);
+    if (a >= 2.0 * s && a <= PI - 2.0 * s) return 0;
+    return fabs(sin(q2)) < s;
+}
+
 static void clip_row(const double *prm, double *x) {
     for (int j = 0; j < 7; j++) x[j] = clamp(x[j], prm[PRM_LO + j], prm[PRM_HI + j]);
 }
@@ -1655,7 +1725,7 @@ static void clip_row(const double *prm, double *x) {
  * result passes check_one */
 static void split_row(const double *prm, const Pose *P, const double *T, double defect, double *x, const double *qr,
                       const double *wt) {
-    if (!(fabs(sin(x[1])) < prm[PRM_SPLIT])) return;
+    if (!singular_q2(prm, x[1])) return;
     double y[7], q1 = 0.0, q3 = 0.0;
     memcpy(y, x, sizeof(y));
     double r1 = qr ? qr[0] : 0.0, r3 = qr ? qr[2] : 0.0, w1 = wt ? wt[0] : 1.0, w3 = wt ? wt[2] : 1.0;
@@ -1682,7 +1752,7 @@ static double free_dist(const double *prm, const Pose *P, const Elbow *E, double
     plane_rows(prm, P, E, psi, rows);
     memcpy(x, rows + 7 * is, 7 * sizeof(double));
     double q1, q3; /* a singular shoulder too: its split nearest to qr */
-    if (fabs(sin(x[1])) < prm[PRM_SPLIT] && split_shoulder(prm, x[0] + x[2], qr[0], qr[2], wt[0], wt[2], &q1, &q3))
+    if (singular_q2(prm, x[1]) && split_shoulder(prm, x[0] + x[2], qr[0], qr[2], wt[0], wt[2], &q1, &q3))
         x[0] = q1, x[2] = q3;
     for (int j = 0; j < 6; j++)
         if (!(jmargin(prm, j, x[j]) >= 0)) return INFINITY;
@@ -1871,12 +1941,13 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
     for (int br = 0; br < 8 && status == 0; br++) {
         int niv = sc.niv[br];
         if (!niv) continue;
-        const double *iv = sc.iv + (size_t)2 * sc.cap_iv * br;
-        /* the interval ends, then the grid's feasible points */
+        const double *iv = sc.iv + (size_t)2 * sc.cap_iv * br, *rows = sc.rows + (size_t)14 * sc.cap_iv * br;
+        /* the interval ends (their rows from the scan), then the grid's feasible points */
         for (int k = 0; k < niv; k++)
             for (int e = 0; e < 2; e++) {
-                double x[7], d = dist_at(prm, &P, iv[2 * k + e], br, qr, wt, x);
-                if (!isfinite(d)) continue;
+                double x[7];
+                memcpy(x, rows + 7 * (2 * k + e), sizeof(x));
+                clip_row(prm, x);
                 /* a singular shoulder split as the answer will be (an end at a limit) */
                 split_row(prm, &P, T, defect, x, qr, wt);
                 consider(&best, dist2(x, qr, wt), iv[2 * k + e], br, x);
@@ -1886,12 +1957,16 @@ int panda_nearest(const double *prm, const double *T, const double *qr, const do
         for (int i = 0; i <= M; i++) {
             double dnext = INFINITY;
             if (i < M && g->M[8 * i + br] >= 0) {
-                double x[7];
-                memcpy(x, g->q + 56 * g->qi[i] + 7 * br, sizeof(x));
-                dnext = dist2(x, qr, wt); /* from the unclipped angles, as the reference's grid */
-                clip_row(prm, x);
-                consider(&best, dist2(x, qr, wt), g->t[i], br, x);
-                if (fabs(sin(x[1])) < prm[PRM_SPLIT]) { /* a shoulder event, split as the answer will be */
+                double x[7], dc = 0.0;
+                const double *row = g->q + 56 * g->qi[i] + 7 * br;
+                dnext = 0.0; /* from the unclipped angles, as the reference's grid; dc from the clipped */
+                for (int j = 0; j < 7; j++) {
+                    x[j] = clamp(row[j], prm[PRM_LO + j], prm[PRM_HI + j]);
+                    dnext += wt[j] * (row[j] - qr[j]) * (row[j] - qr[j]);
+                    dc += wt[j] * (x[j] - qr[j]) * (x[j] - qr[j]);
+                }
+                consider(&best, dc, g->t[i], br, x);
+                if (singular_q2(prm, x[1])) { /* a shoulder event, split as the answer will be */
                     split_row(prm, &P, T, defect, x, qr, wt);
                     consider(&best, dist2(x, qr, wt), g->t[i], br, x);
                 }
