@@ -1,17 +1,30 @@
 """SrsIK.nearest within 1e-12 … 1e-6 of aligned axes: no farther than the aligned family's optimum.
 
 At q2 = 0 (q6 = 0) the iiwa's axes 1 and 3 (5 and 7) coincide and the pose fixes only
-θ1 + θ3 (θ5 + θ7). A configuration q with |q2| (|q6|) within 1e-12 … 1e-6 of 0 is a solution
-of its pose; moving (θ1, θ3) along θ1 + θ3 = q1 + q3 (mod 2π) keeps the pose to
-~|q2| · |Δθ|. The truth, written here independently of the solver: the member of that
-family nearest q_ref within the limits (a quadratic on each 2π-shifted segment), scored with
-q's other joints; nearest must be no farther (+ 20 |q2| + 1e-9: the member is a solution only
-to O(|q2|)), reproduce the pose and be within the limits.
+θ1 + θ3 (θ5 + θ7). A configuration q with |q2| = ε (|q6|) within 1e-12 … 1e-6 of 0 is a
+solution of its pose; moving (θ1, θ3) along θ1 + θ3 = q1 + q3 (mod 2π) keeps the pose only
+to O(ε). The truth, written here independently of the solver: the member m of that family
+nearest q_ref within the limits (a quadratic on each 2π-shifted segment), with q's other
+joints, moved onto the arm's exact solutions by Newton on its Pinocchio FK within the limits
+(:func:`onto`); nearest must be no farther than that solution p (+ 1e-9), reproduce the pose
+and be within the limits.
+
+Why p and not m with an allowance. Write a, b for the outer and middle axes (a ∥ c at the
+alignment) and Δ for m's shift of θ1. Then R(a, θ1 + Δ) R(b, ε) R(a, θ3 − Δ) = R(a, θ1)
+R(R(a, Δ) b, ε) R(a, θ3): m turns the distal chain by R(R(a, Δ) b, ε) R(b, −ε) against q,
+a rotation of angle 2ε |sin(Δ/2)| about a line through S, so ‖e(m)‖ ≤ 2ε |sin(Δ/2)|
+√(1 + ‖p_tip − S‖²). The in-limit solution nearest m is δ = J_F⁺ e(m) away to first order
+(J_F the Jacobian's columns of the joints not on a limit), so |d(p) − d(m)| ≤ ‖J_F⁺ e(m)‖
+≤ ‖e(m)‖ / σ_min(J_F). σ_min(J_F) has no floor over the family (near the stretched elbow,
+or with a joint on its limit, it falls to a few 1e-3): no constant c makes c ε a bound. The
+20 ε used before was exceeded in the 400-example run (test_member_on_a_limit: 43 ε, the
+first-order step and Newton's converged step both 43.07 ε, σ_min(J_F) = 3.4e-3).
 """
 
 import math
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -64,6 +77,34 @@ def _family_optimum(q, ref, lower, upper, i, k) -> np.ndarray:
     return p
 
 
+def onto(arm, q, T, iters: int = 60) -> tuple[np.ndarray, float]:
+    """Newton from q (7,) onto the solutions of T (4, 4) within the limits: (p, pose_error(p)).
+
+    e = (p* − p(q), log₃(R* R(q)ᵀ)) by Pinocchio, J the tip Jacobian (LOCAL_WORLD_ALIGNED);
+    each step δ_F = J_F⁺ e on the joints F not on a limit (least squares, minimum norm), the
+    result clipped into the limits, until ‖e‖ ≤ 1e-15 or ``iters`` steps.
+    """
+    p = np.clip(np.array(q, dtype=float), arm.lower, arm.upper)
+    for _ in range(iters):
+        F = arm.fk(p)
+        e = np.concatenate([T[:3, 3] - F[:3, 3], pin.log3(T[:3, :3] @ F[:3, :3].T)])
+        if np.linalg.norm(e) <= 1e-15:
+            break
+        free = (p > arm.lower) & (p < arm.upper)
+        step = np.zeros(7)
+        step[free] = np.linalg.lstsq(arm.jacobian(p)[:, free], e, rcond=None)[0]
+        p = np.clip(p + step, arm.lower, arm.upper)
+    return p, pose_error(arm, p, T)
+
+
+def first_order_step(arm, m, T) -> float:
+    """‖J_F⁺ e(m)‖ [rad]: the first-order distance from m (7,) to the in-limit solutions of T."""
+    F = arm.fk(m)
+    e = np.concatenate([T[:3, 3] - F[:3, 3], pin.log3(T[:3, :3] @ F[:3, :3].T)])
+    free = (m > arm.lower) & (m < arm.upper)
+    return float(np.linalg.norm(np.linalg.lstsq(arm.jacobian(m)[:, free], e, rcond=None)[0]))
+
+
 @st.composite
 def aligned_cases(draw):
     """(digits, the aligned middle joint 1 or 5, q fractions, its offset [rad], q_ref fractions)."""
@@ -92,9 +133,12 @@ def _check(arms, case):
     assert dn <= np.linalg.norm(q - q_ref) + 1e-9
     i, k = (0, 2) if joint == 1 else (4, 6)
     member = _family_optimum(q, q_ref, lower, upper, i, k)
-    # the member is a solution only to ~|offset| · |Δθ|: the arm's real solutions near it are
-    # O(|offset|) away in joint space (seen: up to 7.6 |offset|), so it may be that much nearer
-    assert dn <= np.linalg.norm(member - q_ref) + 20.0 * abs(offset) + 1e-9
+    # the member is a solution only to O(|offset|) (module docstring): its exact neighbour p
+    # is the truth, when Newton reaches one (it cannot leave the box: then there is none)
+    p, err = onto(arm, member, T)
+    if err <= 1e-12:
+        assert np.linalg.norm(p - member) <= 2.0 * first_order_step(arm, member, T) + 1e-12
+        assert dn <= np.linalg.norm(p - q_ref) + 1e-9
 
 
 @settings(derandomize=True, deadline=None, max_examples=30)
@@ -105,10 +149,6 @@ def test_nearest_is_no_farther_than_the_aligned_family_optimum(arms, case):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: its derandomized examples include test_known_miss_member_on_a_limit (fails on main too)",
-)
 @settings(derandomize=True, deadline=None, max_examples=400)
 @given(aligned_cases())
 def test_nearest_is_no_farther_than_the_aligned_family_optimum_400(arms, case):
@@ -116,21 +156,31 @@ def test_nearest_is_no_farther_than_the_aligned_family_optimum_400(arms, case):
     _check(arms, case)
 
 
-@pytest.mark.xfail(strict=True, reason="open: the member's allowance 20 |offset| is short by 1e-7 here")
-def test_known_miss_member_on_a_limit(arms):
-    """Found by the 400-example run: nominal iiwa, θ2 = 1e-6, θ3 on its lower limit.
+def test_member_on_a_limit(arms):
+    """Found by the 400-example run: nominal iiwa, θ2 = 1e-6, θ3 on its lower limit (was a strict xfail).
 
-    nearest answers 2.9799861 from q_ref; the family member is at 2.9799659 and the check
-    allows 20 |offset| = 2e-5 more: over by 1.2e-7. The member polished by Newton on the
-    arm's FK and descended toward q_ref lands on nearest's answer (to 1e-15): no exact
-    solution nearer was found; the member's own error (O(|offset| · |Δθ|)) is 20.1 |offset|
-    with a joint on its limit, beyond the 7.6 |offset| seen before. Open: a truth for this
-    check that is exact (the member is not a solution) without that allowance.
+    nearest answers 2.9799861 from q_ref; the family member m, at 2.9799659, misses the pose by
+    2.1 ε (ε = 1e-6) and its exact in-limit neighbour is 43.07 ε away (σ_min(J_F) = 3.4e-3:
+    θ4 = −0.065, near the stretched elbow). That neighbour is nearest's answer to 1e-14: nearest
+    missed nothing; the old allowance 20 ε was no bound (module docstring).
     """
-    _check(
-        arms,
-        (None, 1, [0.5, 0.5, 0.75, 0.484375, 0.03125, 0.75, 0.5], 1e-06, [0.5, 0.0, 0.0, 0.5, 0.0, 1.0, 0.5]),
+    case = (
+        None,
+        1,
+        [0.5, 0.5, 0.75, 0.484375, 0.03125, 0.75, 0.5],
+        1e-06,
+        [0.5, 0.0, 0.0, 0.5, 0.0, 1.0, 0.5],
     )
+    _check(arms, case)
+    arm, ik = arms(None)
+    q = arm.lower + np.array(case[2]) * (arm.upper - arm.lower)
+    q[1] = 1e-6  # θ4 = −0.065, θ6 = 1.047: as _check sets them
+    T = arm.fk(q)
+    q_ref = arm.lower + np.array(case[4]) * (arm.upper - arm.lower)
+    member = _family_optimum(q, q_ref, arm.lower, arm.upper, 0, 2)
+    p, err = onto(arm, member, T)
+    assert err <= 1e-15 and 40e-6 <= np.linalg.norm(p - member) <= 46e-6
+    np.testing.assert_allclose(ik.nearest(T, q_ref), p, atol=1e-12)
 
 
 def test_the_reported_case(arms):
