@@ -20,6 +20,7 @@ import planner as pl
 from planner.errors import NotConverged, SolverError, Unreachable
 from planner.ik import solve_numeric
 from planner.ik.srs import SrsIK, recognize
+from planner.ik.srs.solver import SOLUTION_TOL
 
 #: joint placements of pybullet's iiwa 14: (rpy as multiples (r, p, y) of π/2, xyz [m])
 _PYBULLET_JOINTS = [
@@ -143,10 +144,6 @@ def test_closed_form_agrees_with_numeric_near_singular(rounded, case):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: its derandomized examples include test_known_miss_numeric_in_the_elbow_band (main too)",
-)
 @settings(derandomize=True, deadline=None, max_examples=400)
 @given(near_singular())
 def test_closed_form_agrees_with_numeric_near_singular_400(rounded, case):
@@ -154,17 +151,18 @@ def test_closed_form_agrees_with_numeric_near_singular_400(rounded, case):
     _agrees_near_singular(rounded, case)
 
 
-@pytest.mark.xfail(
-    strict=True, reason="open: a numeric answer to 4.6e-13 in the stretched elbow's θ4 band is nearer"
-)
-def test_known_miss_numeric_in_the_elbow_band(rounded):
+def test_numeric_in_the_elbow_band(rounded):
     """Found by the 400-example run: nominal URDF, θ4 = 1e-6, θ1, θ3, θ7 on their lower limits.
 
-    solve_numeric (closed_form=False, tol 1e-12) answers 2.7715 from q_ref at θ4 = 2.35e-6,
-    reproducing the pose to 4.6e-13 (|W − S| fixes θ4 only to ~√(e / c) there, and the
-    elbow's direction, θ3 and θ5 with it, turns by 0.42 rad across that band); nearest, exact
-    to 1e-15 at θ4 = 1.4e-6, answers 2.8278. Open: whether answers of the 1e-12 band count as
-    solutions (nearest descends among those to 1e-13 only).
+    A strict xfail before. solve_numeric (closed_form=False, tol 1e-12) answers 2.7715 from
+    q_ref at θ4 = 2.35e-6, reproducing the pose to 4.6e-13: a solution by the toolkit's
+    definition (pose error ≤ SOLUTION_TOL = 1e-12, solve_numeric's smallest tol). nearest
+    answered 2.8327 at θ4 = 1.03e-6 (exact to 5e-15). The exact solutions (θ4* = 1.0007e-6)
+    come no nearer than ~2.88: with θ1 and θ7 on their limits the in-limit arc of the elbow's
+    circle (radius ~θ4) shrinks as θ4 does, and |W − S| = l_u + l_f − c θ4² lets the band of
+    solutions reach θ4 ∈ [0, 3.3e-6]. nearest now also searches that band (SrsIK._in_band:
+    the closed form of the pose with its wrist moved by |δ| ≤ 5e-13 along S → W, each answer
+    a solution of the pose to |δ|): 2.7713.
     """
     _agrees_near_singular(
         rounded, (None, [0.0, 0.25, 0.0, 0.0, 0.25, 0.25, 0.0], 3, 1e-06, [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
@@ -175,10 +173,11 @@ def _agrees_near_singular(rounded, case):
     """Within 1e-12 … 1e-6 of q2, q4 or q6 = 0 on rounded URDFs: no Unreachable, the global nearest.
 
     The pose comes from a configuration (a known solution): intervals are not empty; nearest
-    reproduces the pose, is within the limits, is no farther from q_ref than that solution,
-    than the best of a dense ψ scan of all branches, or than the numeric IK's answer from q_ref
-    (up to how far that answer's own pose error lets it move, :func:`slack`); from the
-    solution itself it returns that solution; solve_numeric hands the pose to the closed form.
+    reproduces the pose (its check, 1e-9), is within the limits, is no farther from q_ref than
+    that solution, than the best of a dense ψ scan of all branches, or than the numeric IK's
+    answer from q_ref (tol 1e-12: a solution by the definition, so no allowance for its pose
+    error); from the solution itself it returns that solution; solve_numeric hands the pose
+    to the closed form.
     """
     digits, u, joint, offset, ref = case
     arm, ik = rounded(digits)
@@ -209,7 +208,8 @@ def _agrees_near_singular(rounded, case):
     except NotConverged:  # no numeric answer to compare with (its own answer check never refuses)
         pass
     else:
-        assert dn <= np.linalg.norm(qm - q_ref) + slack(arm, qm, T) + 1e-9
+        assert pose_error(arm, qm, T) <= SOLUTION_TOL
+        assert dn <= np.linalg.norm(qm - q_ref) + 1e-9
     assert np.linalg.norm(ik.nearest(T, q) - q) <= 1e-8
     np.testing.assert_array_equal(solve_numeric(arm, T, q_ref), qn)
 
@@ -429,3 +429,48 @@ def assert_no_farther_than_q(arm, ik, q, q_ref) -> None:
     qn = ik.nearest(T, q_ref)
     assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
     assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
+
+
+@settings(derandomize=True, deadline=None, max_examples=30)
+@given(near_singular())
+def test_intervals_near_singular_are_marked_approximate(rounded, case):
+    """intervals(T) carries ``approximate`` near a singular pose and on a rounded arm.
+
+    Near singular (the case's joint within 1e-12 … 1e-6 of it) and on every rounded arm
+    (SRS only to a misfit): ``approximate`` True, whichever branch.
+    """
+    digits, u, joint, offset, _ = case
+    arm, ik = rounded(digits)
+    q = arm.lower + np.array(u) * (arm.upper - arm.lower)
+    for j in (1, 3, 5):
+        q[j] = offset if j == joint else math.copysign(max(abs(q[j]), 0.05), q[j])
+    T = arm.fk(q)
+    assert ik.intervals(T).approximate
+    assert ik.intervals(T, branch=ik.arm_angle(q)[1]).approximate
+
+
+def test_intervals_away_from_singular_are_a_plain_list(rounded):
+    """Nominal URDF, a pose whose self-motion stays ≥ 0.3 rad from aligned axes and the stretched elbow.
+
+    Its intervals are proved (a plain list, no ``approximate``) and hold q's arm angle.
+    """
+    arm, ik = rounded(None)
+    q = np.array([0.3, 0.8, -0.4, 1.2, 0.5, -0.9, 0.2])
+    psi, b = ik.arm_angle(q)
+    ivs = ik.intervals(arm.fk(q), branch=b)
+    assert type(ivs) is list and any(lo <= psi <= hi for lo, hi in ivs)
+
+
+def test_heldout_arm_angle_outside_its_intervals_is_marked(rounded):
+    """A held-out pose, θ4 = 4.9e-12 and θ6 = 5.4e-11 (stretched and aligned): q's ψ outside its intervals.
+
+    The branch's intervals end 0.25 rad before q's ψ = 0.5464: they are marked approximate.
+    """
+    arm, ik = rounded(None)
+    q = np.array([2.687782704549134, -0.6806757283243141, 0.5463856660585091, 4.857113489108689e-12,
+                  -2.693373455914155, 5.4276461784801434e-11, 2.565250639822481])  # fmt: skip
+    T = arm.fk(q)
+    psi, b = ik.arm_angle(q)
+    ivs = ik.intervals(T, branch=b)
+    assert not any(lo - 1e-9 <= psi <= hi + 1e-9 for lo, hi in ivs)
+    assert ivs.approximate and "singular" in ivs.source

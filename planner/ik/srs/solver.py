@@ -17,6 +17,7 @@ from planner._checks import (
     MAX_MAGNITUDE,
     MAX_PER_INTERVAL,
     MIN_DT,
+    MIN_TOL,
     as_matrix,
     as_pose,
     as_vector,
@@ -24,7 +25,7 @@ from planner._checks import (
     check_number,
     check_positive,
 )
-from planner.errors import InvalidInput, SolverError, Unreachable
+from planner.errors import InvalidInput, PlannerError, SolverError, Unreachable
 from planner.ik.interval_sets import merge_intervals
 from planner.ik.polish import Polisher
 from planner.ik.srs import corner, family, lines, search
@@ -35,13 +36,16 @@ from planner.ik.srs.structure import describe, recognize
 from planner.ik.verification import verified_rows
 from planner.trajectory import Trajectory
 
-__all__ = ["SrsIK"]
+__all__ = ["SOLUTION_TOL", "SrsIK"]
 
 _NO_CANDIDATE = (
     "nearest: no candidate on the feasible arm-angle intervals is within the joint limits "
     "(inconsistent intervals); please report this pose"
 )
-_FK_TOL = 1e-9  # m and rad: every answer reproduces its pose this closely ...
+#: m and rad: a solution of T is a q within the limits whose FK reproduces T to this
+#: (max(‖Δp‖, max |ΔR_ij|)): solve_numeric's smallest tol (MIN_TOL) and NearIK's POSE_TOL
+SOLUTION_TOL = MIN_TOL
+_FK_TOL = 1e-9  # m and rad: every answer reproduces its pose this closely (nearest's: see SOLUTION_TOL) ...
 _DEFECT_GAIN = 4.0  # ... plus this many times the pose's defect max |RᵀR − I| (per metre / radian)
 _BATCH_CHUNK = 4096
 # follow: a sample continues the previous one when it moves the joints by at most
@@ -65,6 +69,10 @@ _SETTLE_PATIENCE = 200  # _settled's last Newton from a seed: iterations without
 _LINE_SAMPLES = 16  # _with_lines seeds from the closed form's rows at this many ψ over the circle ...
 _LINE_SETTLED = 8  # ... and settles at most this many of its nearest seeds
 _BOUND_SEEDS = 4  # _with_bounds finishes at most this many candidates with joints held on their bounds
+_BAND_TOL = 0.5 * SOLUTION_TOL  # m: _in_band's largest wrist shift (half of it: the polish's margin)
+_BAND_SHIFTS = np.array([-1.0, -0.5, -0.25, 0.25, 0.5, 1.0])  # _in_band's wrist shifts, in _BAND_TOL
+_BAND_GAP = 1e-9  # 1 − |K/ρ4| at or below this (|θ4 − stretched| ≲ 4.5e-5 on the iiwa): _in_band searches
+_WEIGHT_FLOOR = 1e-9  # relative: _band_step raises weights below this times the largest to it
 
 
 class SrsIK:
@@ -85,7 +93,8 @@ class SrsIK:
     posture θ3 = 0. Branch b (0…7) is ``BRANCHES[b]`` = (GC2, GC4, GC6), the signs of the
     shoulder, elbow and wrist. Angles in radians, lengths in metres, poses (4, 4) in the
     arm's base frame; every returned configuration is within the limits and reproduces
-    its pose by forward kinematics to 1e-9.
+    its pose by forward kinematics to 1e-9; ``nearest``'s answer is polished to a solution,
+    :data:`SOLUTION_TOL` = 1e-12, where Newton within the limits reaches one.
 
     The search runs compiled (:mod:`planner.ik.srs.native`, ``srs_search.c``) when the C
     library is available, else in NumPy (the same candidates; the tests hold the two
@@ -284,10 +293,35 @@ class SrsIK:
             return intervals(self, T, collision, branch=branch, **options)
         per = self.branch_intervals(T)
         if branch is None:
-            return merge_intervals([iv for ivs in per for iv in ivs])
+            return self._marked(T, merge_intervals([iv for ivs in per for iv in ivs]))
         if isinstance(branch, bool) or not isinstance(branch, (int, np.integer)) or not 0 <= branch < 8:
             raise InvalidInput(f"branch must be an index 0..7 of SrsIK.branches (or None), got {branch!r}")
-        return list(per[int(branch)])
+        return self._marked(T, list(per[int(branch)]))
+
+    def _marked(self, T, ivs: list) -> list:
+        """Return ivs, as :class:`~planner.ik.near.ApproximateIntervals` where they are not proved.
+
+        On an arm SRS only to a misfit (the ideal arm's intervals), and where the pose is
+        within FAMILY_GAP (1e-6) of aligned axes (1 − |U| at an extreme) or of the stretched or
+        folded elbow (1 − |K/ρ4|): there a ψ can resolve a solution only to its rounding, and a
+        configuration's own ψ fell outside its branch's intervals (4 of 360 held-out poses,
+        all both aligned and stretched). ``source`` says which.
+        """
+        from planner.ik.near import ApproximateIntervals  # here: planner.ik.near imports this package
+
+        T = self._pose(T)
+        ps = self.form.setup(T[None])
+        aligned = min(x[1] for x in search.extremes(ps.values[0])) <= search.FAMILY_GAP
+        stretched = 1.0 - abs(float(ps.reach[0])) <= search.FAMILY_GAP
+        if not (self._inexact or aligned or stretched):
+            return ivs
+        out = ApproximateIntervals(ivs)
+        out.source = (
+            f"ideal SRS arm (misfit {self.params.misfit:.1e})"
+            if self._inexact
+            else "closed form near a singular configuration (aligned axes or stretched elbow)"
+        )
+        return out
 
     def solve_all(self, T, *, per_interval: int = 9, collision=None) -> np.ndarray:
         """Feasible solutions spread over every interval of every branch: (m, 7).
@@ -364,6 +398,23 @@ class SrsIK:
         if np.any(w < 0):
             raise InvalidInput(f"weights must be ≥ 0, got {w.tolist()}")
         q, _, _ = self._nearest(T, ref, w)
+        return self._to_solution(T, q)
+
+    def _to_solution(self, T, q) -> np.ndarray:
+        """Return q (7,), polished onto T within the limits when it misses T by more than SOLUTION_TOL.
+
+        The search's answers pass :meth:`_passes` (1e-9); some (a joint clipped onto its
+        limit after the pose's widening, rows of a misfit arm's ideal closed form) reproduce T
+        only to 1e-12 … 1e-9 by Pinocchio FK (129 of 360 held-out poses near singular ones).
+        Newton within the limits (:meth:`Polisher.polish`) moves such an answer by about its
+        pose error over σ_min(J); q is kept as it is when that does not bring it within
+        SOLUTION_TOL (e.g. three joints on their limits: Newton cannot leave the box).
+        """
+        if self._polisher.pose_error(T, q)[0] <= SOLUTION_TOL:
+            return q
+        p, _ = self._polisher.polish(T, q)
+        if self._polisher.pose_error(T, p)[0] <= SOLUTION_TOL and self._passes(T[None], p[None, None])[0, 0]:
+            return p
         return q
 
     def _nearest(self, T, ref, w, *, window=None):
@@ -399,6 +450,101 @@ class SrsIK:
                 found = self._with_corner(T, ref, w, found)
             if self._chains:
                 found = self._with_chains(T, ref, w, found)
+        found = self._in_band(T, ref, w, found)
+        if self._inexact or self._singularity(found[0]) < _SINGULAR_BAND:
+            found = self._band_step(T, ref, w, found)
+        return found
+
+    def _in_band(self, T, ref, w, found):
+        """(q, b, ψ): ``found`` or, when nearer ref, the nearest solution of the elbow's band.
+
+        A solution of T is any q within the limits whose pose error is ≤ :data:`SOLUTION_TOL`
+        (1e-12), not only the exact set e = 0. Near the stretched (folded) elbow that set is
+        wide: |W − S| = l_u + l_f − c θ4² (c ≈ 0.1 m on the iiwa 14) fixes θ4 only to
+        θ4² ∈ θ4*² ± tol / c (θ4* the exact one: θ4 ∈ [0, 3.3e-6] when θ4* ≲ 1e-6), and the
+        elbow's circle, and θ3 and θ5 with it, turns by O(1) across that band, while the
+        in-limit arc of each circle depends on its radius ~θ4: with joints on their limits
+        the exact solutions' nearest was seen 0.11 rad farther from ref than a point of the
+        band (test_numeric_in_the_elbow_band). A pose T_δ, T with its wrist moved by δ along
+        S → W (|W − S| changed by δ, the rotation kept), has the exact solutions of θ4² =
+        θ4*² − δ / c, each a solution of T to |δ| (its position off by δ, its rotation exact).
+        Where 1 − |K/ρ4| ≤ :data:`_BAND_GAP`, the closed form's nearest of T_δ for each δ of
+        :data:`_BAND_SHIFTS` × :data:`_BAND_TOL` (polished onto T_δ when it misses it by
+        more than 1e-13), when it passes :meth:`_passes` for T (SOLUTION_TOL, within the
+        limits), replaces ``found`` when nearer ref in the weighted norm.
+        """
+        if not self._near[1] <= _BAND_GAP:
+            return found
+        best = float(w @ (found[0] - ref) ** 2)
+        G = T @ self.form.Minv
+        w_s = G[:3, :3] @ self.form.W0 + G[:3, 3] - self.form.S  # W − S [m]
+        u = w_s / np.linalg.norm(w_s)
+        kept, near = None, self._near
+        for delta in _BAND_SHIFTS * _BAND_TOL:
+            shifted = T.copy()
+            shifted[:3, 3] += delta * u
+            try:
+                p = self._closed_nearest(shifted, ref, w)[0]
+            except PlannerError:  # T_δ beyond reach, or no candidate of it passes
+                continue
+            if not self._polisher.pose_error(shifted, p)[0] <= _DESCENT_TOL:
+                p, _ = self._polisher.polish(shifted, p)
+            d = float(w @ (p - ref) ** 2)
+            if d < best and self._solves(T, p):
+                kept, best = p, d
+        self._near = near  # T's, not the last T_δ's
+        return self._replacing(found, kept)
+
+    def _solves(self, T, p) -> bool:
+        """Whether p (7,) is a solution of T: Pinocchio FK within SOLUTION_TOL, and :meth:`_passes`."""
+        return bool(
+            self._polisher.pose_error(T, p)[0] <= SOLUTION_TOL and self._passes(T[None], p[None, None])[0, 0]
+        )
+
+    def _band_step(self, T, ref, w, found):
+        """(q, b, ψ): ``found`` or, when nearer ref, its step to the band's nearest point (first order).
+
+        Near a singular configuration J (6, 7) has a small singular value σ (aligned axes at
+        |sin θ2| = ε: σ ~ ε times the lever; the stretched elbow: σ ~ θ4), and the solutions
+        within SOLUTION_TOL reach ~tol / σ along its direction. To first order, e(q + δ) =
+        e(q) − J δ, the band's nearest point to ref is q + δ with δ = argmin Σ w_j (q_j + δ_j −
+        r_j)² s.t. ‖J δ‖ ≤ τ: with A = J W^{−½} = U S Vᵀ (V (7, 7), S padded with the null
+        direction's 0) and c = Vᵀ W^{½} (q − r), W^{½} δ = −V (c_i / (1 + μ s_i²)), μ ≥ 0 the
+        root of ‖J δ(μ)‖ = τ (monotone: bisection on log μ). τ = ¼ SOLUTION_TOL − ‖e(q)‖,
+        quartered up to three times until q + δ, clipped into the limits, is a solution
+        (:meth:`_solves`) nearer ref. Weights below 1e-9 of the largest are raised to it.
+        """
+        q = found[0]
+        err0 = float(self._polisher.pose_error(T, q)[0])
+        tau = 0.25 * SOLUTION_TOL - err0
+        if not tau > 0.0:
+            return found
+        wf = np.maximum(w, _WEIGHT_FLOOR * max(float(w.max()), 1e-300))
+        half = np.sqrt(wf)
+        J = self.arm.jacobian(q)  # of e = (Δp, log₃(R* Rᵀ)): ∂e/∂q = −J
+        _, sv, Vt = np.linalg.svd(J / half, full_matrices=True)
+        s = np.zeros(7)
+        s[: sv.size] = sv
+        c = Vt @ (half * (q - ref))
+        best = float(w @ (q - ref) ** 2)
+
+        def excess(log_mu: float, tau: float) -> float:  # ‖J δ(μ)‖² − τ², decreasing in μ
+            return float(np.sum((s * c / (1.0 + math.exp(log_mu) * s * s)) ** 2)) - tau * tau
+
+        for _ in range(4):
+            lo, hi = -60.0, 120.0  # log μ
+            if excess(hi, tau) > 0.0:
+                return found
+            if excess(lo, tau) <= 0.0:
+                hi = lo
+            for _ in range(80 if hi > lo else 0):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if excess(mid, tau) > 0.0 else (lo, mid)
+            mu = math.exp(hi)
+            p = np.clip(q - (Vt.T @ (c / (1.0 + mu * s * s))) / half, self.lower, self.upper)
+            if float(w @ (p - ref) ** 2) < best and self._solves(T, p):
+                return self._replacing(found, p)
+            tau *= 0.25
         return found
 
     def _with_corner(self, T, ref, w, found):
