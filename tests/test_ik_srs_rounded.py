@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_ik_srs import other_srs
 
 import planner as pl
 from planner.errors import NotConverged, SolverError, Unreachable
@@ -167,6 +168,70 @@ def test_numeric_in_the_elbow_band(rounded):
     _agrees_near_singular(
         rounded, (None, [0.0, 0.25, 0.0, 0.0, 0.25, 0.25, 0.0], 3, 1e-06, [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     )
+
+
+#: held-out poses (seed 515151, not in the tests' draws) where nearest's answer moved into the
+#: band of solutions: (name, q, q_ref, the answer's distance before [rad], after at most)
+BAND_CASES = {
+    # θ2 = −5.7e-12 (aligned), θ6 = −π/2 + 1e-9 on test_ik_srs's other SRS arm: the first-order
+    # step along J's smallest singular direction (SrsIK._band_step)
+    "other_aligned": (
+        [1.5014475514629515, -5.680999291990923e-12, 0.2186963496466574, 2.211060465137577,
+         -1.9572254496588144, -1.570796325657569, 0.7365383262483656],
+        [1.4469728097848265, -1.8496535725994432, -0.8902462775011226, 2.0087184965488785,
+         0.7703387739137586, -0.7703490943398168, -1.7723841886620786],
+        2.3116925153296375,
+        2.31141,
+    ),
+    # θ4 = 1.4e-7 (stretched), θ6 = −3e-10 on the nominal iiwa: the wrist shifts (SrsIK._in_band)
+    "iiwa_stretched": (
+        [-2.9670597283903604, 1.2416802141684915, 1.0049536569636857, 1.3632304607151087e-07,
+         1.244152480364881, -3.029035946422253e-10, 3.0543261909900767],
+        [-1.1971370025029957, -1.6401347418090497, -2.4184645522619226, -0.48170213010999285,
+         0.6942996768972263, -1.4599792390571873, -0.43144190634051904],
+        2.392165043430095,
+        2.38981,
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name", sorted(BAND_CASES))
+def test_nearest_in_the_band_of_solutions(rounded, name):
+    """The answer of nearest is a solution (SOLUTION_TOL by Pinocchio FK), nearer q_ref than before.
+
+    Before, nearest answered an exact solution (~1e-13); a solution of the band around it
+    (pose error ≤ 5e-13) is 2.9e-4 (other_aligned) and 2.4e-3 (iiwa_stretched) nearer.
+    """
+    q, q_ref, before, most = BAND_CASES[name]
+    if name.startswith("other"):
+        arm = other_srs()
+        ik = SrsIK(arm)
+    else:
+        arm, ik = rounded(None)
+    q, q_ref = np.array(q), np.array(q_ref)
+    T = arm.fk(q)
+    qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
+    assert np.linalg.norm(qn - q_ref) <= most < before
+
+
+@pytest.mark.xfail(strict=True, reason="open: Newton within the box does not reach 1e-12 from this answer")
+def test_known_miss_answer_not_a_solution(rounded):
+    """Found by the 400-example run: nominal URDF, θ2 = −1e-6, θ1, θ3, θ4, θ6, θ7 on their lower limits.
+
+    nearest answers 4.0604676 from q_ref, reproducing the pose to 3.7e-11 only (its check is
+    1e-9): Newton within the limits stalls there (joints on their limits), and SrsIK keeps the
+    answer (35 of 360 held-out answers, up to 8.3e-10). solve_numeric (tol 1e-12) answers a
+    solution 4.0604696 away.
+    """
+    arm, ik = rounded(None)
+    q = arm.lower + np.array([0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0]) * (arm.upper - arm.lower)
+    q[1] = -1e-6
+    q[3] = math.copysign(max(abs(q[3]), 0.05), q[3])
+    q[5] = math.copysign(max(abs(q[5]), 0.05), q[5])
+    T = arm.fk(q)
+    q_ref = arm.lower + np.array([0.0, 0.0, 0.5, 1.0, 0.0, 1.0, 0.0]) * (arm.upper - arm.lower)
+    assert pose_error(arm, ik.nearest(T, q_ref), T) <= SOLUTION_TOL
 
 
 def _agrees_near_singular(rounded, case):

@@ -86,6 +86,14 @@ class SrsIK:
     arm : Arm
         Other arms raise :class:`InvalidInput` saying what their structure is.
 
+    Attributes
+    ----------
+    band : bool
+        Whether ``nearest`` also searches the band of solutions (pose error ≤ SOLUTION_TOL)
+        around its answer near singular poses (docs/closed_forms.md, "What counts as a
+        solution"). True, except on NearIK's ideal arm (named ``"<arm>-ideal"``), whose
+        answers seed another arm's search.
+
     Notes
     -----
     The redundancy parameter is the arm angle ψ ∈ [−π, π] [rad] (Shimizu et al. 2008):
@@ -131,6 +139,10 @@ class SrsIK:
         # three or four odd axes on one line away from the chains (lines.py): their families
         self._lines = lines.lines(arm, self.form, self.lower, self.upper, skip=[c.q for c in self._chains])
         self._inexact = params.misfit > _EXACT
+        # nearest searches the band of solutions around its answer (_in_band, _band_step); not
+        # for NearIK's ideal arm (planner.ik.near names it "<arm>-ideal"), whose answers are
+        # seeds for another arm, where the exact set's nearest is the better seed
+        self.band = not arm.name.endswith("-ideal")
         self._near = (math.inf, math.inf)  # set by _closed_nearest
         lo, hi = 2.0 * (self.form._K0 - self.form._rho4), 2.0 * (self.form._K0 + self.form._rho4)
         self._reach = (math.sqrt(max(lo, 0.0)), math.sqrt(max(hi, 0.0)))  # |W − S| range [m]
@@ -450,6 +462,8 @@ class SrsIK:
                 found = self._with_corner(T, ref, w, found)
             if self._chains:
                 found = self._with_chains(T, ref, w, found)
+        if not self.band:
+            return found
         found = self._in_band(T, ref, w, found)
         if self._inexact or self._singularity(found[0]) < _SINGULAR_BAND:
             found = self._band_step(T, ref, w, found)
