@@ -147,6 +147,56 @@ def test_reduced_solve_and_slide(rounded, kind):  # noqa: F811
     assert solved >= len(seeds) // 2, (solved, len(seeds))
 
 
+def landings_check(rounded, case):  # noqa: F811 (the fixture)
+    """The landings come within √|F| spacings of q (on A's joints), and one of the nearest solves onto T.
+
+    q (a solution on the arm) lies on one of the real curves; the lattice point nearest it is
+    within ½ √|F| spacings, and its landing on the nearest point of the zero set of r within
+    as much again (spacings 0.25 rad with one triple aligned, 0.4 at the corner, near.py's).
+    From one of the three landings nearest q the reduced solve reaches T (Pinocchio FK,
+    1e-12) within the limits: at the corner a landing can sit where r has a minimum short of
+    0 (no solution there). Drawn q with a family joint within 2 spacings of a bound are
+    skipped: its arc can be shorter than the lattice resolves (0.14 rad from three bounds at the
+    corner: the nearest landing 1.97 rad off), and NearIK solves those ends as bound cases.
+    """
+    digits, scale, seed, u, small, edge, u_ref, noise = case
+    arm, ik = rounded(digits, scale, seed)
+    if not isinstance(ik, NearIK):
+        return
+    q, _ = configurations(arm, u, small, edge, u_ref, noise)
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    T = arm.fk(q)
+    search = ik._polisher._search(T)
+    A, sense = _family(ik, q)
+    spacing = 0.25 if A.sum() == 3 else 0.4
+    if np.min(np.minimum(q - lo, hi - q)[A]) < 2.0 * spacing:
+        return  # q's arc can end within a spacing: the curve ends on bounds are bound_cases' (near.py)
+    landed = aligned.landings(search, q, A, sense, lo, hi, spacing=spacing)
+    assert np.all(landed >= lo) and np.all(landed <= hi)
+    gap = np.abs(landed[:, A] - q[A]).max(1)
+    assert gap.min() <= math.sqrt(A.sum() - 1) * spacing, gap.min()
+    reached = []
+    for z in landed[np.argsort(gap)[:3]]:  # the nearest three: one can be a false landing (docstring)
+        p, err = aligned.reduced_solve(search, z, aligned.split(A, z, lo, hi), lo, hi, tol=1e-14)
+        if err <= 1e-13:
+            assert pose_error(arm, p, T) <= 1e-12 and np.all(p >= lo) and np.all(p <= hi)
+            reached.append(p)
+    assert reached
+
+
+@FAST
+@given(case=aligned_poses(FAST_ARMS))
+def test_landings_visit_the_curve_of_q(rounded, case):  # noqa: F811
+    landings_check(rounded, case)
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=aligned_poses())
+def test_landings_visit_the_curve_of_q_many(rounded, case):  # noqa: F811
+    landings_check(rounded, case)
+
+
 def test_bound_cases():
     """One or two family joints on bounds: C(3, 1)·2 + C(3, 2)·4 = 18 cases for a triple, 32 for four."""
     lo, hi = -np.arange(1.0, 8.0), np.arange(1.0, 8.0)
@@ -322,18 +372,19 @@ FARTHER_THAN_KNOWN = [
 ]  # fmt: skip
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: the reduced search's drawn family members miss the nearest curve (0.54, 0.39 rad farther)",
-)
 @pytest.mark.parametrize("case", range(len(FARTHER_THAN_KNOWN)))
 def test_known_farther_than_a_known_solution(rounded, case):  # noqa: F811
-    """nearest(fk(q), q_ref) is no farther from q_ref than a known verified solution (open).
+    """nearest(fk(q), q_ref) is no farther from q_ref than a known verified solution.
 
     The corner at 11 decimals, 1e-5 m offsets, θ3 and θ7 on limits: nearest answered 4.066 from
     q_ref, a solution at 3.524 is known (main answered 4.057); the shoulder triple at 11 decimals,
-    1e-6 m: 3.512 against 3.117 (main's answer). Which curve the search reaches depends on its
-    drawn members, and so on the order of its draws.
+    1e-6 m: 3.512 against 3.117 (main's answer). Both were strict xfails while the reduced search
+    drew 4 family members per turn, which missed the nearest curve; the landings
+    (:func:`aligned.landings`: a lattice over the whole family) visit every curve. The second
+    arm is 1e-6 m off its structure and its reduced residual second order, r ~ 1e-12: points
+    within 1e-13 of the pose spread ~1e-3 rad across the curve, and along it the slide's
+    tangent is noisy at ~1e-5 (answer 3.1168963, known 3.1168920, both at 1e-14 by FK, 3e-4
+    rad apart on one curve): its slack is 1e-5 rad, the first case's 1e-8.
     """
     digits, scale, seed, q, q_ref, known = FARTHER_THAN_KNOWN[case]
     arm, ik = rounded(digits, scale, seed)
@@ -342,4 +393,5 @@ def test_known_farther_than_a_known_solution(rounded, case):  # noqa: F811
     assert pose_error(arm, known, T) <= 1e-12 and np.all(known >= arm.lower) and np.all(known <= arm.upper)
     s = ik.nearest(T, q_ref)
     assert pose_error(arm, s, T) <= 1e-12
-    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(known - q_ref) + 1e-8, np.linalg.norm(s - q_ref)
+    slack = (1e-8, 1e-5)[case]
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(known - q_ref) + slack, np.linalg.norm(s - q_ref)

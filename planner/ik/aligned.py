@@ -44,7 +44,16 @@ import numpy as np
 
 from planner.ik import numeric_lm
 
-__all__ = ["aligned_sets", "bound_cases", "family_seeds", "flips", "reduced_solve", "slide", "split"]
+__all__ = [
+    "aligned_sets",
+    "bound_cases",
+    "family_seeds",
+    "flips",
+    "landings",
+    "reduced_solve",
+    "slide",
+    "split",
+]
 
 _WIDE = 0.2  # rad: θ2 or θ6 this near 0 is also tried as aligned (aligned_sets)
 _OUTER = 40  # most outer (family) steps of one reduced solve
@@ -56,6 +65,7 @@ _DAMP = 1e-30  # λ of the box least-squares steps (keeps them strictly convex)
 _MAX_STEP = 0.5  # rad: largest change of one joint in one step
 _SLIDE_ITERS = 40  # most steps of one slide
 _SLIDE_GAIN = 1e-14  # slide stops where the secant step would gain less than this [rad²]
+_LANDING_STEPS = 2  # Gauss–Newton steps on the range variables at each lattice point (landings)
 
 
 def aligned_sets(x: np.ndarray, small: float, *, wide: float = _WIDE) -> list[np.ndarray]:
@@ -347,9 +357,8 @@ def family_seeds(
     lo = np.minimum(s * lower[idx], s * upper[idx])
     hi = np.maximum(s * lower[idx], s * upper[idx])
     out = []
-    turn = 2.0 * math.pi
-    for k in range(math.ceil((lo.sum() - c) / turn), math.floor((hi.sum() - c) / turn) + 1):
-        goal = c + turn * k
+    for k in _turns(c, lo, hi):
+        goal = c + 2.0 * math.pi * k
         r = s * ref[idx]
         a, b = float((lo - r).min()), float((hi - r).max())
         for _ in range(60):
@@ -367,3 +376,89 @@ def family_seeds(
             y[idx] = s * p
             out.append(y)
     return out
+
+
+def _turns(c: float, lo: np.ndarray, hi: np.ndarray) -> range:
+    """Return the turns k whose sum c + 2πk the ranges [lo, hi] (of the φ_j) reach."""
+    turn = 2.0 * math.pi
+    return range(math.ceil((lo.sum() - c) / turn), math.floor((hi.sum() - c) / turn) + 1)
+
+
+def _pinv_solve(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Return M⁺ v for stacked M (N, 6, k), v (N, 6): the SVD, singular values below 1e-12 σ_max dropped."""
+    U, S, Vt = np.linalg.svd(M, full_matrices=False)
+    inv = np.where(S > 1e-12 * S[:, :1], 1.0 / np.where(S > 0.0, S, 1.0), 0.0)
+    return np.einsum("nji,nj,nkj->nk", Vt, inv * np.einsum("nji,nj->ni", U, v), Vt.transpose(0, 2, 1))
+
+
+def _restored(search, Y: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss–Newton on the range variables b of the rows of Y (N, 7), in place: (E (N, 6), J (N, 6, 7)) after.
+
+    :data:`_LANDING_STEPS` unconstrained steps δb = J_b⁺ e, then e and J at the result.
+    """
+    for step in range(_LANDING_STEPS + 1):
+        pairs = [search.error_jacobian(y) for y in Y]
+        E = np.array([e for e, _ in pairs]).reshape(-1, 6)
+        J = np.array([j for _, j in pairs]).reshape(-1, 6, 7)
+        if step < _LANDING_STEPS:
+            Y[:, b] += _pinv_solve(J[:, :, b], E)
+    return E, J
+
+
+def landings(
+    search,
+    x: np.ndarray,
+    A: np.ndarray,
+    sense: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    spacing: float,
+) -> np.ndarray:
+    """Return predicted points of the real solution curves over x's whole family: (m, 7).
+
+    The family's slice of the box (every turn k of Σ_{j∈A} s_j θ_j = c + 2πk, the even joints
+    between at 0, the other joints x's; :func:`family_seeds`) is covered by a lattice of the
+    free φ_j = s_j θ_j (A but its last joint d, which the sum fixes; the centres of cells of
+    ``spacing`` [rad], kept where φ_d is within its range). At each lattice point,
+    :data:`_LANDING_STEPS` Gauss–Newton steps δb = J_b⁺ e on the range variables b (all but
+    F = A without d), then one outer step Δa = D⁺ r (module docstring), predict the nearest
+    point of the zero set of r; it is kept where ‖Δa‖∞ ≤ 2 ``spacing``. Every arc of the real
+    curves passes within ½ √|F| ``spacing`` of a lattice point, so the landings sample each
+    arc longer than about the spacing (the drawn members of :func:`family_seeds` can all
+    miss one). Where r has a minimum short of 0 (at the corner, poses at a maximum of the
+    real reach over the family) landings are predicted where no solution is: they are seeds
+    only, each solved (:func:`reduced_solve`) and checked by the caller. The steps are
+    unconstrained (b moves by ~the arm's deviation), on all lattice points at once (stacked
+    SVDs), and the points clipped into [lower, upper].
+    """
+    c = float(sense[A] @ x[A])
+    base = x.copy()
+    base[_even_between(A)] = 0.0
+    idx = np.flatnonzero(A)
+    s = sense[idx]
+    lo = np.minimum(s * lower[idx], s * upper[idx])
+    hi = np.maximum(s * lower[idx], s * upper[idx])
+    cells = [
+        lo[j] + spacing * (0.5 + np.arange(max(1, round((hi[j] - lo[j]) / spacing))))
+        for j in range(idx.size - 1)
+    ]
+    grid = np.stack(np.meshgrid(*cells, indexing="ij"), -1).reshape(-1, idx.size - 1)
+    phi = []
+    for k in _turns(c, lo, hi):
+        dep = c + 2.0 * math.pi * k - grid.sum(1)
+        inside = (dep >= lo[-1]) & (dep <= hi[-1])
+        phi.append(np.column_stack([grid[inside], dep[inside]]))
+    Y = np.repeat(base[None], sum(len(p) for p in phi), 0)
+    Y[:, idx] = s * np.concatenate(phi) if phi else Y[:, idx]
+    F = A.copy()
+    F[idx[-1]] = False
+    b = ~F
+    E, J = _restored(search, Y, b)
+    U = np.linalg.svd(J[:, :, b], full_matrices=False)[0]
+    r = E - np.einsum("nij,nj->ni", U, np.einsum("nji,nj->ni", U, E))
+    D = J[:, :, F] - U @ (U.transpose(0, 2, 1) @ J[:, :, F])
+    da = _pinv_solve(D, r)
+    keep = np.abs(da).max(1) <= 2.0 * spacing
+    Y[:, F] += da
+    return np.clip(Y[keep], lower, upper)

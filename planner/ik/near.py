@@ -71,7 +71,16 @@ import pinocchio as pin
 
 from planner._checks import as_matrix, as_pose, as_vector, check_count
 from planner.errors import InvalidInput, NotConverged, SolverError, Unreachable
-from planner.ik.aligned import aligned_sets, bound_cases, family_seeds, flips, reduced_solve, slide, split
+from planner.ik.aligned import (
+    aligned_sets,
+    bound_cases,
+    family_seeds,
+    flips,
+    landings,
+    reduced_solve,
+    slide,
+    split,
+)
 from planner.ik.polish import Polisher
 from planner.ik.srs.structure import joint_lines
 from planner.robots.arm import Arm
@@ -106,6 +115,9 @@ _REDUCED_MORE = 16  # ... and where none of those is solved, this many
 _REDUCED_PIN = 1e-2  # rad: a seed's joint this near a bound is also tried on it, held (_family_solutions)
 _REDUCED_SLIDES = 3  # ... of whose solutions the nearest this many (distinct) are slid along their curves
 _BOUND_SCATTER = 2  # members per turn drawn with family joints on bounds, besides ref's (_bound_solutions)
+_LATTICE = (0.25, 0.4)  # rad: the landings' lattice spacing with one triple aligned, at the corner (_landed)
+_LANDED = 6  # at most this many distinct landings are solved (_landed) ...
+_LANDED_TRIED = 16  # ... of at most this many tried
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -857,6 +869,7 @@ class NearIK:
         solved = self._family_solutions(search, families, ref, w, _REDUCED_SCATTER, rng)
         if not solved:  # the real curves are short arcs here: more seeds
             solved = self._family_solutions(search, families, ref, w, _REDUCED_MORE, rng)
+        solved += self._landed(search, families, ref, w)
         bar = min([bar] + [c[0] for c in solved])
         solved += self._bound_solutions(search, families, ref, w, rng, bar=bar)
         solved.sort(key=lambda c: c[0])
@@ -902,6 +915,37 @@ class NearIK:
                 if err <= _POLISHED_TOL:
                     solved.append((_dist(p, ref, w), p, curve))
         return solved
+
+    def _landed(self, search, families, ref: np.ndarray, w) -> list:
+        """Return (distance, q, F) of the reduced solves from the nearest landings (:func:`landings`).
+
+        The landings of every family (lattice spacing h = :data:`_LATTICE`: 0.25 rad with one
+        triple aligned, 0.4 rad at the corner) sample each of its real solution curves at about
+        h, so the nearest curve has a landing within ~2h of the nearest distance d₀ of all of
+        them: those within √d₀ + 2h, each farther than h (in every joint) from those before,
+        are solved, at most :data:`_LANDED`.
+        """
+        lo, hi = self.lower, self.upper
+        landed = []
+        for x, A, sense in families:
+            h = _LATTICE[int(A.sum()) - 3]
+            landed += [(_dist(z, ref, w), z, A, h) for z in landings(search, x, A, sense, lo, hi, spacing=h)]
+        landed.sort(key=lambda c: c[0])
+        solved: list = []
+        starts: list[np.ndarray] = []
+        for d, z, A, h in landed:
+            if len(starts) >= _LANDED_TRIED or len(solved) >= _LANDED:
+                break
+            if solved and math.sqrt(d) > math.sqrt(solved[0][3]) + 2.0 * h:
+                break
+            if any(np.abs(z - o).max() <= h for o in starts):
+                continue
+            starts.append(z)
+            F = split(A, z, lo, hi)
+            p, err = reduced_solve(search, z, F, lo, hi, tol=0.1 * POSE_TOL)
+            if err <= _POLISHED_TOL:
+                solved.append((_dist(p, ref, w), p, F, d))
+        return [c[:3] for c in solved]
 
     def _bound_solutions(self, search, families, ref: np.ndarray, w, rng, *, bar: float) -> list:
         """Return (distance, q, F or None) of the reduced solves with family joints held on bounds.
