@@ -50,11 +50,12 @@ curve near it, and full Newton's basin there is only ~1e-4 rad on an arm 1e-4 m 
 structure. ``nearest`` then also solves the reduced problem of :mod:`planner.ik.aligned`
 (the well-conditioned joints eliminated, Gauss–Newton on the family coordinates, which
 converges from O(1) rad away) from seeds on each family (q_ref projected onto it, a few
-drawn members), slides the nearest few along their curves to the nearest point to q_ref,
-and lets them compete with the other seeds. Where a curve ends on a joint limit the end is
-solved with the joints on their bounds held, and so is every face and corner of the box that
-one or two of a family's joints on bounds make (:func:`planner.ik.aligned.bound_cases`).
-Some poses there lie at a maximum of the real
+drawn members, and the landings of a lattice over the whole family, which visit every
+curve: :func:`planner.ik.aligned.landings`), slides the nearest few along their curves to
+the nearest point to q_ref, and lets them compete with the other seeds. Where a curve ends
+on a joint limit the end is solved with the joints on their bounds held, and so is every
+face and corner of the box that one or two of a family's joints on bounds make
+(:func:`planner.ik.aligned.bound_cases`). Some poses there lie at a maximum of the real
 arm's reach over the family (the curve shrinks to a point or a short arc): the reduced
 iteration then stops ~1e-11 short at other maxima, and a farther solution (or, with none
 found, NotConverged saying so, not a proof of unreachability) is returned.
@@ -842,7 +843,8 @@ class NearIK:
         the elbow stretched and θ2 or θ6 near 0, :func:`aligned_sets`), its seeds
         (:func:`family_seeds`: ref projected onto each turn of the family's sum, and
         :data:`_REDUCED_SCATTER` drawn members per turn) are solved by the reduced iteration,
-        and so are its seeds with one or two family joints on bounds (:meth:`_bound_solutions`;
+        and so are the nearest landings of a lattice over each family (:meth:`_landed`) and its
+        seeds with one or two family joints on bounds (:meth:`_bound_solutions`;
         ``bar`` the distance of the nearest solution known, which prunes them); the nearest are
         slid along the solution curve to the nearest to ref, descended, and kept when they pass
         the check. Empty for other poses and structures.
