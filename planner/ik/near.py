@@ -871,7 +871,7 @@ class NearIK:
         solved = self._family_solutions(search, families, ref, w, _REDUCED_SCATTER, rng)
         if not solved:  # the real curves are short arcs here: more seeds
             solved = self._family_solutions(search, families, ref, w, _REDUCED_MORE, rng)
-        solved += self._landed(search, families, ref, w)
+        solved += self._landed(T, search, families, ref, w)
         bar = min([bar] + [c[0] for c in solved])
         solved += self._bound_solutions(search, families, ref, w, rng, bar=bar)
         solved.sort(key=lambda c: c[0])
@@ -918,14 +918,16 @@ class NearIK:
                     solved.append((_dist(p, ref, w), p, curve))
         return solved
 
-    def _landed(self, search, families, ref: np.ndarray, w) -> list:
+    def _landed(self, T: np.ndarray, search, families, ref: np.ndarray, w) -> list:
         """Return (distance, q, F) of the reduced solves from the nearest landings (:func:`landings`).
 
         The landings of every family (lattice spacing h = :data:`_LATTICE`: 0.25 rad with one
         triple aligned, 0.4 rad at the corner) sample each of its real solution curves at about
         h, so the nearest curve has a landing within ~2h of the nearest distance d₀ of all of
         them: those within √d₀ + 2h, each farther than h (in every joint) from those before,
-        are solved, at most :data:`_LANDED`.
+        are solved, at most :data:`_LANDED` (of :data:`_LANDED_TRIED`); a solve that stops
+        short within :data:`_STALLED` (at the corner's singular roots) is finished by
+        undamped Gauss–Newton on the whole arm (:meth:`Polisher.finish`).
         """
         lo, hi = self.lower, self.upper
         landed = []
@@ -945,6 +947,8 @@ class NearIK:
             starts.append(z)
             F = split(A, z, lo, hi)
             p, err = reduced_solve(search, z, F, lo, hi, tol=0.1 * POSE_TOL)
+            if _POLISHED_TOL < err <= _STALLED:  # stopped short (a singular root): undamped Gauss–Newton
+                p, err = self._polisher.finish(T, p)
             if err <= _POLISHED_TOL:
                 solved.append((_dist(p, ref, w), p, F, d))
         return [c[:3] for c in solved]
