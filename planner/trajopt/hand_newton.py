@@ -574,16 +574,25 @@ class _Bounds:
         return mask
 
     def _free_points(self, held: list[int]) -> np.ndarray:
-        """Return the mask (3N + 1,) of one joint's movable points neither ``held`` nor determined by them."""
+        """Return the mask (3N + 1,) of one joint's movable points neither ``held`` nor determined by them.
+
+        Determined: the point's coefficients c_p lie in the row space of the held points' (on
+        their support), ‖c_p − VᵀV c_p‖ ≤ 10⁻¹⁰ ‖c_p‖ with V an orthonormal basis of that space
+        (one SVD for all candidates; the coefficients are fractions of 6, so a combination is
+        exact to rounding and any other point is ≥ ~0.1 away).
+        """
         column = self.movable.copy()
         column[held] = False
         rows = self.coefficient_matrix[held]
         support = np.any(rows != 0.0, axis=0)
         inside = ~np.any(self.coefficient_matrix[:, ~support] != 0.0, axis=1)
-        rank = np.linalg.matrix_rank(rows)
-        for p in np.nonzero(column & inside)[0]:
-            if np.linalg.matrix_rank(np.vstack([rows, self.coefficient_matrix[p]])) == rank:
-                column[p] = False
+        candidates = np.nonzero(column & inside)[0]
+        if candidates.size:
+            _, sigma, vt = np.linalg.svd(rows[:, support], full_matrices=False)
+            basis = vt[sigma > sigma[0] * max(rows.shape) * np.finfo(float).eps]
+            coef = self.coefficient_matrix[candidates][:, support]
+            residual = np.linalg.norm(coef - (coef @ basis.T) @ basis, axis=1)
+            column[candidates[residual <= 1e-10 * np.linalg.norm(coef, axis=1)]] = False
         return column
 
     def beyond(self, C: np.ndarray, mask: np.ndarray) -> float:
