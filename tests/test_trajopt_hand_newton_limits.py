@@ -92,25 +92,18 @@ def test_five_hand_positions_at_free_times_at_the_default_weight_equal_the_whole
     assert fast.info["kkt_residual"] <= 1e-7 and whole.info["via_solves"] > 1  # IPOPT: a search over solves
 
 
-#: (seed, given) where Newton's run ends at a KKT point above the whole NLP's optimum (another
-#: local optimum of the nonconvex hand cost; IPOPT from the same start goes elsewhere).
-_HIGHER = {
-    (1, True): "Newton's KKT point 963.246 against IPOPT's 962.901 (3.6e-4 above)",
-    (1, False): "Newton's KKT point 577.097 against IPOPT's 576.673 (7.3e-4 above)",
-    (31, True): "Newton's KKT point 815.900 against IPOPT's 815.819 (1.0e-4 above)",
-}
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 31, 32])
 @pytest.mark.parametrize("given", [True, False])
-def test_the_limit_family_equals_the_whole_nlp_or_declines(request, arm, monkeypatch, seed, given):
+def test_the_limit_family_equals_the_whole_nlp_or_declines(arm, monkeypatch, seed, given):
     """Hand positions at w = 1e-4: Newton's answer has the whole NLP's cost or below; else IPOPT's.
 
-    Seed 1 is the benchmark's second via set (benchmarks/trajopt.py --via --seeds).
+    Seed 1 is the benchmark's second via set (benchmarks/trajopt.py --via --seeds). From the
+    joint-cost optimum Newton's run ended above IPOPT's optimum on seed 1 (given: 963.246
+    against 962.901; free: 577.097 against 576.673) and seed 31 (given: 815.900 against
+    815.819), another local optimum; from the hand-path start (hand_newton._hand_path_start)
+    it reaches IPOPT's.
     """
-    if (seed, given) in _HIGHER:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=_HIGHER[seed, given]))
     via = _hand_vias(arm, 5, seed=seed, given=given)
     kwargs = dict(target=arm.position(QG), duration=T, knots=50, cost="hand", v_max=None, via=via)
     fast = min_jerk(arm, Q0, **kwargs)

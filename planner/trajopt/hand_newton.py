@@ -34,9 +34,12 @@ self-motion), a Gauss–Newton step: the cost is a sum of squares (h/2)‖r_k‖
 the hand-jerk residuals r_k and the jerks, so H_GN = Σ_k (h J_kᵀJ_k + 2wh on u_k) is positive
 definite and banded like H (:func:`_gauss_newton_factor`); exact Newton steps resume, for the
 quadratic end, once H + ρAᵀA is positive definite again, and only an exact full step ends
-a run. From the joint-cost optimum it starts from, the steps stay feasible: each trial point
+a run. From its start, which is on the rows, the steps stay feasible: each trial point
 is projected back onto the rows (Newton corrections within the span of H⁻¹Aᵀ) and accepted where the
-Lagrangian decreases (Armijo; else the step is halved).
+Lagrangian decreases (Armijo; else the step is halved). The start: through hand positions, the
+hand-space minimum jerk through them tracked by IK toward the joint-cost optimum and projected
+onto the rows (:func:`_hand_path_start`), where that is within the bounds and below the
+joint-cost optimum's cost; else (and through configurations only) the joint-cost optimum.
 
 Free via times are variables of the same Newton system (the cost does not depend on them on
 the uniform grid; a row's derivative in s_v is its next derivative of the cubic, and q(s) is
@@ -53,8 +56,10 @@ its crossing, one whose multiplier has the wrong sign — λ of an upper bound �
 one ≤ 0 with ∇f + Aᵀλ = 0 — released), at given and at free times. An answer is a KKT point
 of the whole NLP with those bounds: every bound held, the active ones' multipliers of the
 right sign, stationarity to :data:`KKT_TOL` with their rows in it. The hand cost is not
-convex: from the joint-cost optimum the run may end at another local optimum than IPOPT's
-(above it by 1e-4 … 2e-3 relative in 6 of the cases tested, below it in others).
+convex: the run may end at another local optimum than IPOPT's. From the joint-cost optimum it
+ended above IPOPT's by 1e-4 … 2e-3 relative in 6 of the cases tested (below it in others);
+from the hand-path start, at IPOPT's or below on the benchmark's 12 hand-position cases
+(benchmarks/trajopt.md).
 Rate bounds are not rows: :func:`planner.trajopt.min_jerk` accepts the answer only where
 the motion stays strictly within them, and solves the whole NLP otherwise.
 """
@@ -681,6 +686,7 @@ class _Problem:
         self.offsets = np.cumsum([0] + [3 if kind == "position" else n for kind, _, _ in self.rows])
         self.position_rows = [r for r, (kind, _, _) in enumerate(self.rows) if kind == "position"]
         self.eye = np.eye(n)
+        self.functions = functions
         M = len(self.position_rows)
         if M:  # the hand rows' FK functions mapped over them: one call each
             self.point = _Buffered(functions["point"].map(M))
@@ -929,6 +935,13 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
         pb.bounds = _Bounds(spline, *bounds)
         if pb.bounds.activate_beyond(C):  # the start must be within them
             return None
+    started = "joint cost"
+    if any(kind == "position" for kind, _, i in pb.rows if i is not None):
+        better = _hand_path_start(pb, C, s)
+        if better is not None and pb.bounds is not None and pb.bounds.activate_beyond(better):
+            pb.bounds.active, better = [], None  # beyond a bound: the joint-cost optimum
+        if better is not None and pb.cost(better) < pb.cost(C):
+            C, started = better, "hand path"
     lam: np.ndarray | None = None
     rho, last = 0.0, np.inf  # last: the size of the last step when it was a full Newton step
     gauss_newton = 0  # Gauss–Newton steps taken
@@ -968,6 +981,7 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
                     "build_time": built - start,
                     "kkt_residual": residual,
                     "rows": viol,
+                    "start": started,
                 }
         if iteration == MAX_ITER:
             return None
@@ -1027,6 +1041,119 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
         gauss_newton += not exact
         if gauss_newton > MAX_GAUSS_NEWTON:  # far from a convex region: the whole NLP's interior point
             return None
+    return None
+
+
+def _hand_path_start(pb: _Problem, C: np.ndarray, s: np.ndarray) -> np.ndarray | None:
+    """Return control points on the rows whose hand path is near the hand-space minimum jerk, or None.
+
+    From the joint-cost optimum C (N + 3, n) at the via times s (normalized):
+
+    1. The hand-space minimum jerk on the same knots: control points D (N + 3, 3) of a cubic
+       B-spline, D_0 = D_1 = D_2 = p(q0) and D_N = D_{N+1} = D_{N+2} = the end's hand position
+       (rest), through every via point's hand position (a configuration's: p(q_v); a stop:
+       zero velocity and acceleration there), minimizing Σ_k ‖u_k‖² (u_k ∝ −D_k + 3D_{k+1}
+       − 3D_{k+2} + D_{k+3}): one equality-constrained QP, its KKT matrix solved once for
+       the 3 coordinates (:func:`_hand_spline`).
+    2. Each control point by IK toward the joint-cost optimum's: C'_i = argmin ‖q − C_i‖²
+       subject to p(q) = D_i (:func:`_nearest_ik`). The joint spline's hand path then
+       follows D to O(h²), its self-motion the joint-cost optimum's.
+    3. Projected onto the rows in the metric M of the Gauss–Newton Hessian at C' (smooth
+       corrections: the Euclidean ones put kinks into the jerk): c ← c − M⁻¹Aᵀ(AM⁻¹Aᵀ)⁻¹ g,
+       to :data:`_PROJECTED`.
+
+    The benchmark's 5 hand positions at w = 1e-4 (seed 0, given times, normalized cost):
+    the joint-cost optimum 14 556.6, after step 2 13 219.3, after step 3 13 089.1, the optimum
+    12 992.5 (0.7 % below); from the joint-cost optimum, Newton's run went to a higher local
+    optimum than IPOPT's on 4 of its 12 hand-position cases (seeds 0–5, given and free
+    times), from this start to IPOPT's or a lower one on all 12 (benchmarks/trajopt.md). None
+    where the IK, the projection or a factorization fails.
+    """
+    arm, sp = pb.arm, pb.spline
+    end = pb.target if pb.target is not None else arm.position(pb.q_end)
+    D = _hand_spline(pb, s, arm.position(pb.q0), np.asarray(end, dtype=float))
+    if D is None:
+        return None
+    Q = _nearest_ik(pb, D, C)
+    if Q is None:
+        return None
+    start = sp.control_points(sp.variables(Q), pb.q0, pb.q_end)
+    try:
+        metric = cholesky_banded(
+            sp.band(pb.gauss_newton_blocks(sp.pieces(start))), lower=True, check_finite=False
+        )
+        for _ in range(_PROJECTIONS):
+            g, rows, _ = pb.evaluate_rows(start, s, jacobian=True)
+            if float(np.max(np.abs(g), initial=0.0)) <= _PROJECTED:
+                return start
+            A = np.vstack([r.A for r in rows])
+            X = cho_solve_banded((metric, True), A.T, check_finite=False)
+            c = sp.variables(start) - (X @ np.linalg.solve(A @ X, g)).reshape(sp.P, pb.n)
+            start = sp.control_points(c, pb.q0, pb.q_end)
+    except (LinAlgError, np.linalg.LinAlgError):
+        return None
+    return None
+
+
+def _hand_spline(pb: _Problem, s: np.ndarray, p_start: np.ndarray, p_end: np.ndarray) -> np.ndarray | None:
+    """Return the control points D (N + 3, 3) [m] of the hand-space minimum jerk (:func:`_hand_path_start`).
+
+    The KKT system [2UᵀU Eᵀ; E 0] of min ‖U D‖² subject to E D = R (U (N, N + 3) the jerks'
+    differences −1, 3, −3, 1, unscaled: the same minimizer, a better conditioned system; E
+    the rest and via rows, R their hand positions, velocities or accelerations). None where
+    it is singular (rows that determine no curve).
+    """
+    sp = pb.spline
+    N = sp.layout.intervals
+    size = N + 3
+    U = np.zeros((N, size))
+    for a, coefficient in enumerate((-1.0, 3.0, -3.0, 1.0)):
+        U[np.arange(N), np.arange(N) + a] = coefficient
+    E, R = [], []
+    for rest in (0, 1, 2):
+        E += [np.eye(size)[rest], np.eye(size)[N + rest]]
+        R += [p_start, p_end]
+    for (kind, value, i), order in zip(pb.rows, pb.orders, strict=True):
+        if i is None:  # the target: the end's rest rows above
+            continue
+        k, b = sp.basis(float(s[i]), order)
+        row = np.zeros(size)
+        row[k : k + 4] = b
+        E.append(row)
+        R.append(value if kind == "position" else pb.arm.position(value) if kind == "q" else np.zeros(3))
+    E_, R_ = np.array(E), np.array(R)
+    m = len(E)
+    K = np.block([[2.0 * U.T @ U, E_.T], [E_, np.zeros((m, m))]])
+    try:
+        return np.linalg.solve(K, np.vstack([np.zeros((size, 3)), R_]))[:size]
+    except np.linalg.LinAlgError:
+        return None
+
+
+def _nearest_ik(pb: _Problem, D: np.ndarray, R: np.ndarray, iterations: int = 8) -> np.ndarray | None:
+    """Return Q (N + 3, n): per point, argmin ‖q − R_i‖² subject to p(q) = D_i [m], or None.
+
+    Gauss–Newton on the linearization at the iterate, q ← R_i + J⁺(D_i − p(q) − J (R_i − q))
+    (J = ∂p/∂q at q, J⁺ = Jᵀ(JJᵀ)⁻¹: the least-norm move from R_i), from q = R_i, every point
+    in one call of the mapped FK; None unless every point reaches D_i to 10⁻¹⁰ m within
+    ``iterations`` (a singular J, a D_i out of reach).
+    """
+    points = len(D)
+    fk = _Buffered(pb.functions["point_jacobian"].map(points))
+    Q = R.copy()
+    for _ in range(iterations + 1):
+        P, J = fk(Q.T)
+        P = P.reshape(points, 3)
+        error = D - P
+        if float(np.max(np.abs(error))) <= 1e-10:
+            return Q
+        J = J.reshape(points, pb.n, 3).transpose(0, 2, 1)
+        rhs = error - np.einsum("kij,kj->ki", J, R - Q)
+        try:
+            y = np.linalg.solve(J @ J.transpose(0, 2, 1), rhs[:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            return None
+        Q = R + np.einsum("kji,kj->ki", J, y)
     return None
 
 

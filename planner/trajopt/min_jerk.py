@@ -1088,7 +1088,9 @@ def min_jerk(
         numeric-IK configurations of the hand points). The hand cost through equality via
         points (hand positions and configurations of tolerance 0, stops at given times) to a
         hand position or a configuration, without a_max or j_max, is solved from that
-        joint-cost optimum (at fixed times) by Newton's method on its KKT system in B-spline
+        joint-cost optimum (at fixed times; through hand positions, from the hand-space
+        minimum jerk through them tracked by IK toward it, :mod:`planner.trajopt.hand_newton`)
+        by Newton's method on its KKT system in B-spline
         coordinates, the free times among its variables (:mod:`planner.trajopt.hand_newton`;
         ``info["solver"]`` "newton", ``info["kkt_residual"]`` its stationarity). At given
         times the joint limits are in its system as an active set on the knots and Bézier
