@@ -520,9 +520,6 @@ class _Bounds:
             slot = self.slots[self.k, a]
             used = slot >= 0
             np.add.at(self.coefficient_matrix, (np.nonzero(used)[0], slot[used]), self.coef[used, a])
-        self._mask: tuple[tuple, np.ndarray] | None = None  # inactive()'s, by the active set
-        # inactive()'s columns, by (joint, held points)
-        self._held: dict[tuple[int, frozenset], np.ndarray] = {}
         # the points in all control points (3N + 1, N + 3): b = points @ C
         self.points = np.zeros((self.k.size, N + 3))
         for a in range(4):
@@ -556,55 +553,39 @@ class _Bounds:
             out.append(_Rows(np.array([V[p, j] - bound]), row, np.zeros(1), int(self.k[p]), window))
         return out
 
-    def inactive(self) -> np.ndarray:
-        """Return the mask (3N + 1, n) of the movable points the active set neither holds nor determines.
-
-        Determined: a point whose coefficients are a combination of the active points' of its
-        joint (e.g. P1, P2 of the last interval and the last knot, all q_end for a free end; or
-        every point of a segment at rest on a limit): its row would make the system singular.
-        Only a point whose coefficients lie on the active points' blocks can be one; the
-        mask is kept until the active set changes, each joint's column by its held points
-        (a step's QP adds and releases bounds one at a time, on one joint).
-        """
-        key = tuple(self.active)
-        if self._mask is not None and self._mask[0] == key:
-            return self._mask[1]
+    def unheld(self) -> np.ndarray:
+        """Return the mask (3N + 1, n) of the movable points the active set does not hold."""
         mask = np.broadcast_to(self.movable[:, None], self.lo.shape).copy()
-        for j in {j for _, j, _ in self.active}:
-            held = frozenset(p for p, jj, _ in self.active if jj == j)
-            if (j, held) not in self._held:
-                self._held[j, held] = self._free_points(sorted(held))
-            mask[:, j] = self._held[j, held]
-        self._mask = key, mask
+        if self.active:
+            points, joints, _ = zip(*self.active, strict=True)
+            mask[list(points), list(joints)] = False
         return mask
 
-    def _free_points(self, held: list[int]) -> np.ndarray:
-        """Return the mask (3N + 1,) of one joint's movable points neither ``held`` nor determined by them.
+    def determined(self, p: int, j: int) -> bool:
+        """Tell whether point p of joint j is determined by the active points of joint j.
 
-        Determined: the point's coefficients c_p lie in the row space of the held points' (on
-        their support), ‖c_p − VᵀV c_p‖ ≤ 10⁻¹⁰ ‖c_p‖ with V an orthonormal basis of that space
-        (one SVD for all candidates; the coefficients are fractions of 6, so a combination is
-        exact to rounding and any other point is ≥ ~0.1 away).
+        Determined: its coefficients c_p are a combination of the active points' of its joint
+        (e.g. P1, P2 of the last interval and the last knot, all q_end for a free end; or
+        every point of a segment at rest on a limit): its row would make the system singular.
+        Tested as ‖c_p − VᵀV c_p‖ ≤ 10⁻¹⁰ ‖c_p‖ on the held rows' support, V an orthonormal
+        basis of their row space (the coefficients are fractions of 6, so a combination is
+        exact to rounding and any other point is ≥ ~0.1 away). Asked only of a point about to
+        join the set (:meth:`blocking`, :meth:`activate_beyond`): a step's QP changes the set
+        by one bound at a time, and a mask of every determined point, rebuilt at each change,
+        took 76 of 534 ms CPU on the benchmark's given-time seed 4 (785 rebuilds).
         """
-        column = self.movable.copy()
-        column[held] = False
+        held = [pp for pp, jj, _ in self.active if jj == j]
+        if not held:
+            return False
         rows = self.coefficient_matrix[held]
         support = np.any(rows != 0.0, axis=0)
-        inside = ~np.any(self.coefficient_matrix[:, ~support] != 0.0, axis=1)
-        candidates = np.nonzero(column & inside)[0]
-        if candidates.size:
-            _, sigma, vt = np.linalg.svd(rows[:, support], full_matrices=False)
-            basis = vt[sigma > sigma[0] * max(rows.shape) * np.finfo(float).eps]
-            coef = self.coefficient_matrix[candidates][:, support]
-            residual = np.linalg.norm(coef - (coef @ basis.T) @ basis, axis=1)
-            column[candidates[residual <= 1e-10 * np.linalg.norm(coef, axis=1)]] = False
-        return column
-
-    def beyond(self, C: np.ndarray, mask: np.ndarray) -> float:
-        """Return the largest excess [rad] of the points of ``mask`` (3N + 1, n) of C over their bounds."""
-        V = self.values(C)
-        excess = np.maximum(V - self.hi, self.lo - V)
-        return float(np.max(excess[mask], initial=-np.inf))
+        c = self.coefficient_matrix[p]
+        if np.any(c[~support] != 0.0):
+            return False
+        _, sigma, vt = np.linalg.svd(rows[:, support], full_matrices=False)
+        basis = vt[sigma > sigma[0] * max(rows.shape) * np.finfo(float).eps]
+        inside = c[support]
+        return bool(np.linalg.norm(inside - (inside @ basis.T) @ basis) <= 1e-10 * np.linalg.norm(inside))
 
     def activate_beyond(self, C: np.ndarray) -> bool:
         """Add every inactive point beyond its bound by more than :data:`_BEYOND`; tell whether any.
@@ -618,14 +599,16 @@ class _Bounds:
         """
         V = self.values(C)
         excess = np.maximum(V - self.hi, self.lo - V)
+        candidates = np.where(self.unheld(), excess, -np.inf)
         added = False
         while True:
-            candidates = np.where(self.inactive(), excess, -np.inf)
-            p, j = np.unravel_index(int(np.argmax(candidates)), candidates.shape)
+            p, j = (int(i) for i in np.unravel_index(int(np.argmax(candidates)), candidates.shape))
             if candidates[p, j] <= _BEYOND:
                 return added
-            self.active.append((int(p), int(j), 1 if V[p, j] > self.hi[p, j] else -1))
-            added = True
+            candidates[p, j] = -np.inf
+            if not self.determined(p, j):
+                self.active.append((p, j, 1 if V[p, j] > self.hi[p, j] else -1))
+                added = True
 
     def settle(self, C: np.ndarray) -> None:
         """Keep the active bounds C is on (within :data:`_ON`), and add the points beyond theirs.
@@ -647,18 +630,21 @@ class _Bounds:
         D (N + 3, n): the step in the control points (0 on the fixed ones); the points are
         linear in C, so b(C + αD) = b(C) + α b(D).
         """
-        V, dV, mask = self.values(C), self.values(D), self.inactive()
+        V, dV, mask = self.values(C), self.values(D), self.unheld()
         # a change below this is rounding (a point the active ones fix)
         moves = _MOVES * float(np.max(np.abs(D), initial=0.0))
         with np.errstate(divide="ignore", invalid="ignore"):
             up = np.where(mask & (dV > moves), np.maximum(self.hi - V, 0.0) / dV, np.inf)
             down = np.where(mask & (dV < -moves), np.minimum(self.lo - V, 0.0) / dV, np.inf)
-        best: tuple[float, tuple[int, int, int] | None] = 1.0, None
-        for side, ratio in ((1, up), (-1, down)):
-            index = np.unravel_index(int(np.argmin(ratio)), ratio.shape)
-            if ratio[index] < best[0]:
-                best = max(float(ratio[index]), 0.0), (int(index[0]), int(index[1]), side)
-        return best
+        while True:
+            best: tuple[float, tuple[int, int, int] | None] = 1.0, None
+            for side, ratio in ((1, up), (-1, down)):
+                index = np.unravel_index(int(np.argmin(ratio)), ratio.shape)
+                if ratio[index] < best[0]:
+                    best = max(float(ratio[index]), 0.0), (int(index[0]), int(index[1]), side)
+            if best[1] is None or not self.determined(*best[1][:2]):
+                return best
+            up[best[1][:2]] = down[best[1][:2]] = np.inf  # determined: it moves with the held ones
 
 
 class _Problem:
