@@ -539,19 +539,25 @@ class _Bounds:
         if not self.active:
             return []
         V = self.values(C)
-        n = spline.layout.n
         out = []
-        for p, j, side in self.active:
-            if (p, j) not in self._jacobians:
-                window = np.zeros((1, 4, n))
-                window[0, :, j] = self.coef[p]
-                row = np.zeros((1, self.P * n))
-                row[0, j::n] = self.coefficient_matrix[p]
-                self._jacobians[p, j] = row, window
-            row, window = self._jacobians[p, j]
-            bound = self.hi[p, j] if side > 0 else self.lo[p, j]
-            out.append(_Rows(np.array([V[p, j] - bound]), row, np.zeros(1), int(self.k[p]), window))
+        for (p, j, _), g in zip(self.active, self.residuals(V), strict=True):
+            row, window = self.jacobian(p, j, spline.layout.n)
+            out.append(_Rows(np.array([g]), row, np.zeros(1), int(self.k[p]), window))
         return out
+
+    def jacobian(self, p: int, j: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Return the row (1, P n) and window (1, 4, n) of point p of joint j (constant: kept)."""
+        if (p, j) not in self._jacobians:
+            window = np.zeros((1, 4, n))
+            window[0, :, j] = self.coef[p]
+            row = np.zeros((1, self.P * n))
+            row[0, j::n] = self.coefficient_matrix[p]
+            self._jacobians[p, j] = row, window
+        return self._jacobians[p, j]
+
+    def residuals(self, V: np.ndarray) -> list[float]:
+        """Return b_pj − bound of every active bound, at the points V (3N + 1, n)."""
+        return [float(V[p, j] - (self.hi[p, j] if side > 0 else self.lo[p, j])) for p, j, side in self.active]
 
     def unheld(self) -> np.ndarray:
         """Return the mask (3N + 1, n) of the movable points the active set does not hold."""
@@ -1208,22 +1214,21 @@ def _qp_step(
     solved = cho_solve_banded((factor, True), np.column_stack([A_via.T, H_cs]), check_finite=False)
     X_via, X_s = solved[:, : A_via.shape[0]], solved[:, A_via.shape[0] :]
     X_bound: dict[tuple[int, int], np.ndarray] = {}
+    V = bounds.values(C)  # the points at C, fixed within the QP (as H⁻¹∇f)
+    y_grad = cho_solve_banded((factor, True), grad, check_finite=False)
     for _ in range(_QP_ITER):
-        extra = bounds.rows(spline, C)
         missing = [(p, j) for p, j, _ in bounds.active if (p, j) not in X_bound]
         if missing:
-            rows = np.vstack(
-                [r.A for (p, j, _), r in zip(bounds.active, extra, strict=True) if (p, j) in missing]
-            )
+            rows = np.vstack([bounds.jacobian(p, j, n)[0] for p, j in missing])
             for key, x in zip(
                 missing, cho_solve_banded((factor, True), rows.T, check_finite=False).T, strict=True
             ):
                 X_bound[key] = x
-        A = np.vstack([A_via, *(r.A for r in extra)])
-        A_all_s = np.vstack([A_s, np.zeros((len(extra), m_s))])
+        A = np.vstack([A_via, *(bounds.jacobian(p, j, n)[0] for p, j, _ in bounds.active)])
+        A_all_s = np.vstack([A_s, np.zeros((len(bounds.active), m_s))])
         X = np.column_stack([X_via, *(X_bound[p, j] for p, j, _ in bounds.active)])
         kkt = _Kkt(factor, A, A_all_s, H_cs, H_ss, solved=(X, X_s))
-        d_c, d_s, lam = kkt.step(grad, np.zeros(m_s), np.r_[g_via, [float(r.g[0]) for r in extra]])
+        d_c, d_s, lam = kkt.step(grad, np.zeros(m_s), np.r_[g_via, bounds.residuals(V)], y=y_grad)
         target = spline.control_points(d_c.reshape(spline.P, n), zero, zero)
         alpha, blocking = bounds.blocking(C + D, target - D)
         if blocking is not None:
@@ -1332,9 +1337,10 @@ class _Kkt:
         if not np.all(np.isfinite(self.lu[0])) or tiny:
             raise LinAlgError("the rows are linearly dependent")
 
-    def step(self, r_c, r_s, r_g):
-        """Return (d_c, d_s, λ) for the right-hand sides (r_c, r_s, r_g)."""
-        y = cho_solve_banded((self.factor, True), r_c, check_finite=False)
+    def step(self, r_c, r_s, r_g, *, y=None):
+        """Return (d_c, d_s, λ) for the right-hand sides (r_c, r_s, r_g); ``y``: H⁻¹r_c if known."""
+        if y is None:
+            y = cho_solve_banded((self.factor, True), r_c, check_finite=False)
         top = -r_s + self.H_cs.T @ y if self.m_s else np.zeros(0)
         sol = self.scale * lu_solve(self.lu, self.scale * np.r_[top, -r_g + self.A @ y])
         d_s, lam = sol[: self.m_s], sol[self.m_s :]
