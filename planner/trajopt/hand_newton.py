@@ -34,9 +34,12 @@ self-motion), a Gauss–Newton step: the cost is a sum of squares (h/2)‖r_k‖
 the hand-jerk residuals r_k and the jerks, so H_GN = Σ_k (h J_kᵀJ_k + 2wh on u_k) is positive
 definite and banded like H (:func:`_gauss_newton_factor`); exact Newton steps resume, for the
 quadratic end, once H + ρAᵀA is positive definite again, and only an exact full step ends
-a run. From the joint-cost optimum it starts from, the steps stay feasible: each trial point
+a run. From its start, which is on the rows, the steps stay feasible: each trial point
 is projected back onto the rows (Newton corrections within the span of H⁻¹Aᵀ) and accepted where the
-Lagrangian decreases (Armijo; else the step is halved).
+Lagrangian decreases (Armijo; else the step is halved). The start: through hand positions, the
+hand-space minimum jerk through them tracked by IK toward the joint-cost optimum and projected
+onto the rows (:func:`_hand_path_start`), where that is within the bounds and below the
+joint-cost optimum's cost; else (and through configurations only) the joint-cost optimum.
 
 Free via times are variables of the same Newton system (the cost does not depend on them on
 the uniform grid; a row's derivative in s_v is its next derivative of the cubic, and q(s) is
@@ -53,8 +56,10 @@ its crossing, one whose multiplier has the wrong sign — λ of an upper bound �
 one ≤ 0 with ∇f + Aᵀλ = 0 — released), at given and at free times. An answer is a KKT point
 of the whole NLP with those bounds: every bound held, the active ones' multipliers of the
 right sign, stationarity to :data:`KKT_TOL` with their rows in it. The hand cost is not
-convex: from the joint-cost optimum the run may end at another local optimum than IPOPT's
-(above it by 1e-4 … 2e-3 relative in 6 of the cases tested, below it in others).
+convex: the run may end at another local optimum than IPOPT's. From the joint-cost optimum it
+ended above IPOPT's by 1e-4 … 2e-3 relative in 6 of the cases tested (below it in others);
+from the hand-path start, at IPOPT's or below on the benchmark's 12 hand-position cases
+(benchmarks/trajopt.md).
 Rate bounds are not rows: :func:`planner.trajopt.min_jerk` accepts the answer only where
 the motion stays strictly within them, and solves the whole NLP otherwise.
 """
@@ -515,9 +520,6 @@ class _Bounds:
             slot = self.slots[self.k, a]
             used = slot >= 0
             np.add.at(self.coefficient_matrix, (np.nonzero(used)[0], slot[used]), self.coef[used, a])
-        self._mask: tuple[tuple, np.ndarray] | None = None  # inactive()'s, by the active set
-        # inactive()'s columns, by (joint, held points)
-        self._held: dict[tuple[int, frozenset], np.ndarray] = {}
         # the points in all control points (3N + 1, N + 3): b = points @ C
         self.points = np.zeros((self.k.size, N + 3))
         for a in range(4):
@@ -537,60 +539,59 @@ class _Bounds:
         if not self.active:
             return []
         V = self.values(C)
-        n = spline.layout.n
         out = []
-        for p, j, side in self.active:
-            if (p, j) not in self._jacobians:
-                window = np.zeros((1, 4, n))
-                window[0, :, j] = self.coef[p]
-                row = np.zeros((1, self.P * n))
-                row[0, j::n] = self.coefficient_matrix[p]
-                self._jacobians[p, j] = row, window
-            row, window = self._jacobians[p, j]
-            bound = self.hi[p, j] if side > 0 else self.lo[p, j]
-            out.append(_Rows(np.array([V[p, j] - bound]), row, np.zeros(1), int(self.k[p]), window))
+        for (p, j, _), g in zip(self.active, self.residuals(V), strict=True):
+            row, window = self.jacobian(p, j, spline.layout.n)
+            out.append(_Rows(np.array([g]), row, np.zeros(1), int(self.k[p]), window))
         return out
 
-    def inactive(self) -> np.ndarray:
-        """Return the mask (3N + 1, n) of the movable points the active set neither holds nor determines.
+    def jacobian(self, p: int, j: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Return the row (1, P n) and window (1, 4, n) of point p of joint j (constant: kept)."""
+        if (p, j) not in self._jacobians:
+            window = np.zeros((1, 4, n))
+            window[0, :, j] = self.coef[p]
+            row = np.zeros((1, self.P * n))
+            row[0, j::n] = self.coefficient_matrix[p]
+            self._jacobians[p, j] = row, window
+        return self._jacobians[p, j]
 
-        Determined: a point whose coefficients are a combination of the active points' of its
-        joint (e.g. P1, P2 of the last interval and the last knot, all q_end for a free end; or
-        every point of a segment at rest on a limit): its row would make the system singular.
-        Only a point whose coefficients lie on the active points' blocks can be one; the
-        mask is kept until the active set changes, each joint's column by its held points
-        (a step's QP adds and releases bounds one at a time, on one joint).
-        """
-        key = tuple(self.active)
-        if self._mask is not None and self._mask[0] == key:
-            return self._mask[1]
+    def residuals(self, V: np.ndarray) -> list[float]:
+        """Return b_pj − bound of every active bound, at the points V (3N + 1, n)."""
+        return [float(V[p, j] - (self.hi[p, j] if side > 0 else self.lo[p, j])) for p, j, side in self.active]
+
+    def unheld(self) -> np.ndarray:
+        """Return the mask (3N + 1, n) of the movable points the active set does not hold."""
         mask = np.broadcast_to(self.movable[:, None], self.lo.shape).copy()
-        for j in {j for _, j, _ in self.active}:
-            held = frozenset(p for p, jj, _ in self.active if jj == j)
-            if (j, held) not in self._held:
-                self._held[j, held] = self._free_points(sorted(held))
-            mask[:, j] = self._held[j, held]
-        self._mask = key, mask
+        if self.active:
+            points, joints, _ = zip(*self.active, strict=True)
+            mask[list(points), list(joints)] = False
         return mask
 
-    def _free_points(self, held: list[int]) -> np.ndarray:
-        """Return the mask (3N + 1,) of one joint's movable points neither ``held`` nor determined by them."""
-        column = self.movable.copy()
-        column[held] = False
+    def determined(self, p: int, j: int) -> bool:
+        """Tell whether point p of joint j is determined by the active points of joint j.
+
+        Determined: its coefficients c_p are a combination of the active points' of its joint
+        (e.g. P1, P2 of the last interval and the last knot, all q_end for a free end; or
+        every point of a segment at rest on a limit): its row would make the system singular.
+        Tested as ‖c_p − VᵀV c_p‖ ≤ 10⁻¹⁰ ‖c_p‖ on the held rows' support, V an orthonormal
+        basis of their row space (the coefficients are fractions of 6, so a combination is
+        exact to rounding and any other point is ≥ ~0.1 away). Asked only of a point about to
+        join the set (:meth:`blocking`, :meth:`activate_beyond`): a step's QP changes the set
+        by one bound at a time, and a mask of every determined point, rebuilt at each change,
+        took 76 of 534 ms CPU on the benchmark's given-time seed 4 (785 rebuilds).
+        """
+        held = [pp for pp, jj, _ in self.active if jj == j]
+        if not held:
+            return False
         rows = self.coefficient_matrix[held]
         support = np.any(rows != 0.0, axis=0)
-        inside = ~np.any(self.coefficient_matrix[:, ~support] != 0.0, axis=1)
-        rank = np.linalg.matrix_rank(rows)
-        for p in np.nonzero(column & inside)[0]:
-            if np.linalg.matrix_rank(np.vstack([rows, self.coefficient_matrix[p]])) == rank:
-                column[p] = False
-        return column
-
-    def beyond(self, C: np.ndarray, mask: np.ndarray) -> float:
-        """Return the largest excess [rad] of the points of ``mask`` (3N + 1, n) of C over their bounds."""
-        V = self.values(C)
-        excess = np.maximum(V - self.hi, self.lo - V)
-        return float(np.max(excess[mask], initial=-np.inf))
+        c = self.coefficient_matrix[p]
+        if np.any(c[~support] != 0.0):
+            return False
+        _, sigma, vt = np.linalg.svd(rows[:, support], full_matrices=False)
+        basis = vt[sigma > sigma[0] * max(rows.shape) * np.finfo(float).eps]
+        inside = c[support]
+        return bool(np.linalg.norm(inside - (inside @ basis.T) @ basis) <= 1e-10 * np.linalg.norm(inside))
 
     def activate_beyond(self, C: np.ndarray) -> bool:
         """Add every inactive point beyond its bound by more than :data:`_BEYOND`; tell whether any.
@@ -604,14 +605,16 @@ class _Bounds:
         """
         V = self.values(C)
         excess = np.maximum(V - self.hi, self.lo - V)
+        candidates = np.where(self.unheld(), excess, -np.inf)
         added = False
         while True:
-            candidates = np.where(self.inactive(), excess, -np.inf)
-            p, j = np.unravel_index(int(np.argmax(candidates)), candidates.shape)
+            p, j = (int(i) for i in np.unravel_index(int(np.argmax(candidates)), candidates.shape))
             if candidates[p, j] <= _BEYOND:
                 return added
-            self.active.append((int(p), int(j), 1 if V[p, j] > self.hi[p, j] else -1))
-            added = True
+            candidates[p, j] = -np.inf
+            if not self.determined(p, j):
+                self.active.append((p, j, 1 if V[p, j] > self.hi[p, j] else -1))
+                added = True
 
     def settle(self, C: np.ndarray) -> None:
         """Keep the active bounds C is on (within :data:`_ON`), and add the points beyond theirs.
@@ -633,18 +636,21 @@ class _Bounds:
         D (N + 3, n): the step in the control points (0 on the fixed ones); the points are
         linear in C, so b(C + αD) = b(C) + α b(D).
         """
-        V, dV, mask = self.values(C), self.values(D), self.inactive()
+        V, dV, mask = self.values(C), self.values(D), self.unheld()
         # a change below this is rounding (a point the active ones fix)
         moves = _MOVES * float(np.max(np.abs(D), initial=0.0))
         with np.errstate(divide="ignore", invalid="ignore"):
             up = np.where(mask & (dV > moves), np.maximum(self.hi - V, 0.0) / dV, np.inf)
             down = np.where(mask & (dV < -moves), np.minimum(self.lo - V, 0.0) / dV, np.inf)
-        best: tuple[float, tuple[int, int, int] | None] = 1.0, None
-        for side, ratio in ((1, up), (-1, down)):
-            index = np.unravel_index(int(np.argmin(ratio)), ratio.shape)
-            if ratio[index] < best[0]:
-                best = max(float(ratio[index]), 0.0), (int(index[0]), int(index[1]), side)
-        return best
+        while True:
+            best: tuple[float, tuple[int, int, int] | None] = 1.0, None
+            for side, ratio in ((1, up), (-1, down)):
+                index = np.unravel_index(int(np.argmin(ratio)), ratio.shape)
+                if ratio[index] < best[0]:
+                    best = max(float(ratio[index]), 0.0), (int(index[0]), int(index[1]), side)
+            if best[1] is None or not self.determined(*best[1][:2]):
+                return best
+            up[best[1][:2]] = down[best[1][:2]] = np.inf  # determined: it moves with the held ones
 
 
 class _Problem:
@@ -672,6 +678,7 @@ class _Problem:
         self.offsets = np.cumsum([0] + [3 if kind == "position" else n for kind, _, _ in self.rows])
         self.position_rows = [r for r, (kind, _, _) in enumerate(self.rows) if kind == "position"]
         self.eye = np.eye(n)
+        self.functions = functions
         M = len(self.position_rows)
         if M:  # the hand rows' FK functions mapped over them: one call each
             self.point = _Buffered(functions["point"].map(M))
@@ -920,6 +927,13 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
         pb.bounds = _Bounds(spline, *bounds)
         if pb.bounds.activate_beyond(C):  # the start must be within them
             return None
+    started = "joint cost"
+    if any(kind == "position" for kind, _, i in pb.rows if i is not None):
+        better = _hand_path_start(pb, C, s)
+        if better is not None and pb.bounds is not None and pb.bounds.activate_beyond(better):
+            pb.bounds.active, better = [], None  # beyond a bound: the joint-cost optimum
+        if better is not None and pb.cost(better) < pb.cost(C):
+            C, started = better, "hand path"
     lam: np.ndarray | None = None
     rho, last = 0.0, np.inf  # last: the size of the last step when it was a full Newton step
     gauss_newton = 0  # Gauss–Newton steps taken
@@ -959,6 +973,7 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
                     "build_time": built - start,
                     "kkt_residual": residual,
                     "rows": viol,
+                    "start": started,
                 }
         if iteration == MAX_ITER:
             return None
@@ -1018,6 +1033,119 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
         gauss_newton += not exact
         if gauss_newton > MAX_GAUSS_NEWTON:  # far from a convex region: the whole NLP's interior point
             return None
+    return None
+
+
+def _hand_path_start(pb: _Problem, C: np.ndarray, s: np.ndarray) -> np.ndarray | None:
+    """Return control points on the rows whose hand path is near the hand-space minimum jerk, or None.
+
+    From the joint-cost optimum C (N + 3, n) at the via times s (normalized):
+
+    1. The hand-space minimum jerk on the same knots: control points D (N + 3, 3) of a cubic
+       B-spline, D_0 = D_1 = D_2 = p(q0) and D_N = D_{N+1} = D_{N+2} = the end's hand position
+       (rest), through every via point's hand position (a configuration's: p(q_v); a stop:
+       zero velocity and acceleration there), minimizing Σ_k ‖u_k‖² (u_k ∝ −D_k + 3D_{k+1}
+       − 3D_{k+2} + D_{k+3}): one equality-constrained QP, its KKT matrix solved once for
+       the 3 coordinates (:func:`_hand_spline`).
+    2. Each control point by IK toward the joint-cost optimum's: C'_i = argmin ‖q − C_i‖²
+       subject to p(q) = D_i (:func:`_nearest_ik`). The joint spline's hand path then
+       follows D to O(h²), its self-motion the joint-cost optimum's.
+    3. Projected onto the rows in the metric M of the Gauss–Newton Hessian at C' (smooth
+       corrections: the Euclidean ones put kinks into the jerk): c ← c − M⁻¹Aᵀ(AM⁻¹Aᵀ)⁻¹ g,
+       to :data:`_PROJECTED`.
+
+    The benchmark's 5 hand positions at w = 1e-4 (seed 0, given times, normalized cost):
+    the joint-cost optimum 14 556.6, after step 2 13 219.3, after step 3 13 089.1, the optimum
+    12 992.5 (0.7 % below); from the joint-cost optimum, Newton's run went to a higher local
+    optimum than IPOPT's on 4 of its 12 hand-position cases (seeds 0–5, given and free
+    times), from this start to IPOPT's or a lower one on all 12 (benchmarks/trajopt.md). None
+    where the IK, the projection or a factorization fails.
+    """
+    arm, sp = pb.arm, pb.spline
+    end = pb.target if pb.target is not None else arm.position(pb.q_end)
+    D = _hand_spline(pb, s, arm.position(pb.q0), np.asarray(end, dtype=float))
+    if D is None:
+        return None
+    Q = _nearest_ik(pb, D, C)
+    if Q is None:
+        return None
+    start = sp.control_points(sp.variables(Q), pb.q0, pb.q_end)
+    try:
+        metric = cholesky_banded(
+            sp.band(pb.gauss_newton_blocks(sp.pieces(start))), lower=True, check_finite=False
+        )
+        for _ in range(_PROJECTIONS):
+            g, rows, _ = pb.evaluate_rows(start, s, jacobian=True)
+            if float(np.max(np.abs(g), initial=0.0)) <= _PROJECTED:
+                return start
+            A = np.vstack([r.A for r in rows])
+            X = cho_solve_banded((metric, True), A.T, check_finite=False)
+            c = sp.variables(start) - (X @ np.linalg.solve(A @ X, g)).reshape(sp.P, pb.n)
+            start = sp.control_points(c, pb.q0, pb.q_end)
+    except (LinAlgError, np.linalg.LinAlgError):
+        return None
+    return None
+
+
+def _hand_spline(pb: _Problem, s: np.ndarray, p_start: np.ndarray, p_end: np.ndarray) -> np.ndarray | None:
+    """Return the control points D (N + 3, 3) [m] of the hand-space minimum jerk (:func:`_hand_path_start`).
+
+    The KKT system [2UᵀU Eᵀ; E 0] of min ‖U D‖² subject to E D = R (U (N, N + 3) the jerks'
+    differences −1, 3, −3, 1, unscaled: the same minimizer, a better conditioned system; E
+    the rest and via rows, R their hand positions, velocities or accelerations). None where
+    it is singular (rows that determine no curve).
+    """
+    sp = pb.spline
+    N = sp.layout.intervals
+    size = N + 3
+    U = np.zeros((N, size))
+    for a, coefficient in enumerate((-1.0, 3.0, -3.0, 1.0)):
+        U[np.arange(N), np.arange(N) + a] = coefficient
+    E, R = [], []
+    for rest in (0, 1, 2):
+        E += [np.eye(size)[rest], np.eye(size)[N + rest]]
+        R += [p_start, p_end]
+    for (kind, value, i), order in zip(pb.rows, pb.orders, strict=True):
+        if i is None:  # the target: the end's rest rows above
+            continue
+        k, b = sp.basis(float(s[i]), order)
+        row = np.zeros(size)
+        row[k : k + 4] = b
+        E.append(row)
+        R.append(value if kind == "position" else pb.arm.position(value) if kind == "q" else np.zeros(3))
+    E_, R_ = np.array(E), np.array(R)
+    m = len(E)
+    K = np.block([[2.0 * U.T @ U, E_.T], [E_, np.zeros((m, m))]])
+    try:
+        return np.linalg.solve(K, np.vstack([np.zeros((size, 3)), R_]))[:size]
+    except np.linalg.LinAlgError:
+        return None
+
+
+def _nearest_ik(pb: _Problem, D: np.ndarray, R: np.ndarray, iterations: int = 8) -> np.ndarray | None:
+    """Return Q (N + 3, n): per point, argmin ‖q − R_i‖² subject to p(q) = D_i [m], or None.
+
+    Gauss–Newton on the linearization at the iterate, q ← R_i + J⁺(D_i − p(q) − J (R_i − q))
+    (J = ∂p/∂q at q, J⁺ = Jᵀ(JJᵀ)⁻¹: the least-norm move from R_i), from q = R_i, every point
+    in one call of the mapped FK; None unless every point reaches D_i to 10⁻¹⁰ m within
+    ``iterations`` (a singular J, a D_i out of reach).
+    """
+    points = len(D)
+    fk = _Buffered(pb.functions["point_jacobian"].map(points))
+    Q = R.copy()
+    for _ in range(iterations + 1):
+        P, J = fk(Q.T)
+        P = P.reshape(points, 3)
+        error = D - P
+        if float(np.max(np.abs(error))) <= 1e-10:
+            return Q
+        J = J.reshape(points, pb.n, 3).transpose(0, 2, 1)
+        rhs = error - np.einsum("kij,kj->ki", J, R - Q)
+        try:
+            y = np.linalg.solve(J @ J.transpose(0, 2, 1), rhs[:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            return None
+        Q = R + np.einsum("kji,kj->ki", J, y)
     return None
 
 
@@ -1086,22 +1214,21 @@ def _qp_step(
     solved = cho_solve_banded((factor, True), np.column_stack([A_via.T, H_cs]), check_finite=False)
     X_via, X_s = solved[:, : A_via.shape[0]], solved[:, A_via.shape[0] :]
     X_bound: dict[tuple[int, int], np.ndarray] = {}
+    V = bounds.values(C)  # the points at C, fixed within the QP (as H⁻¹∇f)
+    y_grad = cho_solve_banded((factor, True), grad, check_finite=False)
     for _ in range(_QP_ITER):
-        extra = bounds.rows(spline, C)
         missing = [(p, j) for p, j, _ in bounds.active if (p, j) not in X_bound]
         if missing:
-            rows = np.vstack(
-                [r.A for (p, j, _), r in zip(bounds.active, extra, strict=True) if (p, j) in missing]
-            )
+            rows = np.vstack([bounds.jacobian(p, j, n)[0] for p, j in missing])
             for key, x in zip(
                 missing, cho_solve_banded((factor, True), rows.T, check_finite=False).T, strict=True
             ):
                 X_bound[key] = x
-        A = np.vstack([A_via, *(r.A for r in extra)])
-        A_all_s = np.vstack([A_s, np.zeros((len(extra), m_s))])
+        A = np.vstack([A_via, *(bounds.jacobian(p, j, n)[0] for p, j, _ in bounds.active)])
+        A_all_s = np.vstack([A_s, np.zeros((len(bounds.active), m_s))])
         X = np.column_stack([X_via, *(X_bound[p, j] for p, j, _ in bounds.active)])
         kkt = _Kkt(factor, A, A_all_s, H_cs, H_ss, solved=(X, X_s))
-        d_c, d_s, lam = kkt.step(grad, np.zeros(m_s), np.r_[g_via, [float(r.g[0]) for r in extra]])
+        d_c, d_s, lam = kkt.step(grad, np.zeros(m_s), np.r_[g_via, bounds.residuals(V)], y=y_grad)
         target = spline.control_points(d_c.reshape(spline.P, n), zero, zero)
         alpha, blocking = bounds.blocking(C + D, target - D)
         if blocking is not None:
@@ -1210,9 +1337,10 @@ class _Kkt:
         if not np.all(np.isfinite(self.lu[0])) or tiny:
             raise LinAlgError("the rows are linearly dependent")
 
-    def step(self, r_c, r_s, r_g):
-        """Return (d_c, d_s, λ) for the right-hand sides (r_c, r_s, r_g)."""
-        y = cho_solve_banded((self.factor, True), r_c, check_finite=False)
+    def step(self, r_c, r_s, r_g, *, y=None):
+        """Return (d_c, d_s, λ) for the right-hand sides (r_c, r_s, r_g); ``y``: H⁻¹r_c if known."""
+        if y is None:
+            y = cho_solve_banded((self.factor, True), r_c, check_finite=False)
         top = -r_s + self.H_cs.T @ y if self.m_s else np.zeros(0)
         sol = self.scale * lu_solve(self.lu, self.scale * np.r_[top, -r_g + self.A @ y])
         d_s, lam = sol[: self.m_s], sol[self.m_s :]
