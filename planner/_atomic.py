@@ -252,6 +252,25 @@ def _new_stage(folder: str) -> tuple[str, int]:
     return stage, fd
 
 
+def _record(held: list[int]):
+    """Return a signal handler that only appends the signal's number to ``held``."""
+    return lambda signum, frame: held.append(signum)
+
+
+def _set_handler(signum: int, handler) -> None:
+    """Install ``handler`` for ``signum``, even when a pending signal's handler raises on the way.
+
+    ``signal.signal`` first runs the handlers of the signals already received (a
+    KeyboardInterrupt from SIGINT's) and only then installs: when that raises, nothing was
+    installed, so it is installed now, and the exception is passed on.
+    """
+    try:
+        signal.signal(signum, handler)
+    except BaseException:
+        signal.signal(signum, handler)
+        raise
+
+
 @contextlib.contextmanager
 def _signals_held():
     """Hold SIGINT, SIGTERM and SIGHUP back while the block runs; deliver them after it.
@@ -261,26 +280,50 @@ def _signals_held():
     a library's). Python then runs its handler in the main thread all the same, at its next
     instruction: so in the main thread the handlers of the three signals (Python handlers,
     or the default action) are also replaced for the block by one that only records the
-    signal. After the block the handlers are put back, the mask is lifted (a signal the
-    mask held is delivered then), and each recorded signal is raised again
-    (``signal.raise_signal``): it takes its usual course, once the block is complete.
-    Ignored signals stay ignored; outside the main thread only the mask applies.
+    signal. After the block the mask is lifted (a signal it held is delivered then, to the
+    recorder), the handlers are put back, and each recorded signal is raised again
+    (``signal.raise_signal``): it takes its usual course, once the block is complete (a
+    handler that raises ends the replay). Ignored signals stay ignored; outside the main
+    thread only the mask applies.
+
+    A signal that arrived just before is handled inside the calls that set this up or undo
+    it: ``pthread_sigmask`` runs the pending handlers after changing the mask, and
+    ``signal.signal`` before changing a handler. A SIGINT pending there raised
+    KeyboardInterrupt out of the first ``pthread_sigmask``, before its previous mask was
+    known, and the thread kept the three signals blocked for good (a later Ctrl-C or
+    SIGTERM never delivered), or out of one handler swap, leaving the recorder as SIGHUP's
+    handler. So the mask is read before it is changed, and the mask is restored and every
+    handler put back whatever raises on the way; that exception is passed on after.
     """
-    mask = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD) if hasattr(signal, "pthread_sigmask") else None
+    blocking = hasattr(signal, "pthread_sigmask")
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, ()) if blocking else None  # read: nothing changes
     held: list[int] = []
     previous: dict = {}
-    if threading.current_thread() is threading.main_thread():
-        for signum in _HELD:
-            handler = signal.getsignal(signum)
-            if callable(handler) or handler == signal.SIG_DFL:
-                previous[signum] = signal.signal(signum, lambda signum, frame: held.append(signum))
     try:
+        if blocking:
+            signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+        if threading.current_thread() is threading.main_thread():
+            for signum in _HELD:
+                handler = signal.getsignal(signum)
+                if callable(handler) or handler == signal.SIG_DFL:
+                    previous[signum] = handler  # before the swap: put back even if the swap raises
+                    signal.signal(signum, _record(held))
         yield
     finally:
+        error: BaseException | None = None
+        if mask is not None:  # first, while the recorders are in place: a signal it lets in is recorded
+            try:
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+            except BaseException as exc:  # not a recorder's: before or after the change; again is harmless
+                error = exc
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        if mask is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+            try:
+                _set_handler(signum, handler)
+            except BaseException as exc:  # a signal whose handler is back: the others go back first
+                error = error or exc
+        if error is not None:
+            raise error
         for signum in dict.fromkeys(held):
             signal.raise_signal(signum)
 

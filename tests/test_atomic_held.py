@@ -110,3 +110,73 @@ def test_an_ignored_signal_stays_ignored(tmp_path, other_thread, signal_at_first
     finally:
         signal.signal(signal.SIGHUP, previous)
     assert _contents(tmp_path) == dict.fromkeys(NAMES, "new\n")
+
+
+def _state() -> tuple[dict, set]:
+    """The handlers of the held signals and the calling thread's mask."""
+    return {s: signal.getsignal(s) for s in _atomic._HELD}, signal.pthread_sigmask(signal.SIG_BLOCK, ())
+
+
+def _interrupt_pending() -> None:
+    """Mark SIGINT received, as its C handler does, without running the Python one.
+
+    ``PyErr_SetInterrupt``: the next call that checks for signals (``pthread_sigmask`` after
+    changing the mask, ``signal.signal`` before changing a handler) runs SIGINT's handler.
+    """
+    import ctypes
+
+    ctypes.pythonapi.PyErr_SetInterrupt()
+
+
+@pytest.fixture
+def interrupt_inside(monkeypatch):
+    """Make the ``nth`` call of ``signal.<name>`` inside the hold find a SIGINT pending.
+
+    The truth is CPython's own: the handler runs inside that call (``pthread_sigmask``
+    runs the pending handlers after its change, ``signal.signal`` before its change).
+    """
+
+    def arm(name: str, nth: int) -> None:
+        real, calls = getattr(signal, name), []
+
+        def wrapped(*args):
+            calls.append(args)
+            if len(calls) == nth:
+                _interrupt_pending()
+            return real(*args)
+
+        monkeypatch.setattr(_atomic.signal, name, wrapped)
+
+    return arm
+
+
+@pytest.mark.parametrize(
+    "name, nth",
+    [
+        ("pthread_sigmask", 2),  # the block: raised after the mask changed
+        ("pthread_sigmask", 3),  # the restore
+        ("signal", 1),  # the first swap to the recorder
+        ("signal", 2),  # the second
+        ("signal", 4),  # the first handler put back
+        ("signal", 5),  # the second put back (the first is the original again)
+    ],
+)
+def test_a_signal_pending_as_the_hold_starts_or_ends_leaves_no_mask_or_handler_behind(
+    tmp_path, interrupt_inside, name, nth
+):
+    """Held out: a SIGINT pending at the first ``pthread_sigmask`` left the signals blocked for good.
+
+    Wherever the KeyboardInterrupt comes out, the handlers and the thread's mask are those
+    of before, and the folder holds the old set or the new one, never a mix.
+    """
+    before = _state()
+    out = _staged(tmp_path)
+    interrupt_inside(name, nth)
+    try:
+        out.commit(NAMES)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        out.abort()
+    assert _state() == before
+    assert _contents(tmp_path) in (dict.fromkeys(NAMES, "old\n"), dict.fromkeys(NAMES, "new\n"))
