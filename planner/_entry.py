@@ -36,20 +36,26 @@ def install() -> None:
         signal.signal(signum, _stop_at_start)
 
 
-def main() -> int:
-    """Run the ``planner`` command (:func:`planner.cli.main`) with the stop signals handled throughout.
+def main(command=None) -> int:
+    """Run the ``planner`` command with the stop signals handled throughout; return its exit code.
 
-    Once the command has returned (its output written and printed), the stop signals are
-    ignored: the interpreter's shutdown (about a second after a sweep, freeing Pinocchio,
-    CasADi and the pool) resets every Python handler to the default action, so a signal then
-    killed the process with no line and a negative status, as if the finished run had failed.
+    ``command`` (no arguments, returns the exit code) is :func:`planner.cli.main` unless
+    given: ``python -m planner.cli`` passes its own, so that it is covered as the installed
+    ``planner`` command is. Once the command has returned (its output written and printed),
+    the stop signals are ignored: the interpreter's shutdown (about a second after a sweep,
+    freeing Pinocchio, CasADi and the pool) resets every Python handler to the default
+    action, so a signal then killed the process with no line and a negative status, as if the
+    finished run had failed. Held out: ``python -m planner.cli`` (what the signal tests run)
+    had none of this, so a signal after its command's handlers were put back, while it closed
+    its terminal stream, printed its last line or shut down, ended it with a traceback and
+    status -2 (SIGINT) or silently with -15 (SIGTERM), -1 (SIGHUP).
     """
     install()
     default_one_blas_thread()
-    from planner.cli import main as run
-
+    if command is None:
+        from planner.cli import main as command
     try:
-        return run()
+        return command()
     finally:
         for signum in STOP_SIGNALS:
             signal.signal(signum, signal.SIG_IGN)

@@ -857,5 +857,7 @@ def main(argv=None) -> int:
     return code
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # python -m planner.cli: the installed command's signal handling too
+    from planner._entry import main as _protected
+
+    sys.exit(_protected(main))

@@ -119,3 +119,25 @@ def test_every_module_imports_first_on_its_own():
         if run.returncode != 0:
             failed[module] = run.stderr.strip().splitlines()[-1]
     assert not failed, failed
+
+
+@pytest.mark.parametrize("signum", STOP_SIGNALS, ids=[signal.Signals(s).name for s in STOP_SIGNALS])
+def test_python_m_planner_cli_ignores_a_stop_signal_after_its_command_returned(signum):
+    """``python -m planner.cli`` (the signal tests' command) is covered as the installed one is.
+
+    Held out: after its command's handlers were put back, a SIGINT gave a traceback and status
+    -2, a SIGTERM or SIGHUP killed the finished command (-15, -1): the outcome of a complete run.
+    """
+    run = _python(
+        "import os, runpy, sys, time\n"
+        "sys.argv = ['planner.cli', '--version']\n"
+        "try:\n"
+        "    runpy.run_module('planner.cli', run_name='__main__', alter_sys=True)\n"
+        "except SystemExit as exc:\n"
+        "    code = exc.code\n"
+        f"os.kill(os.getpid(), {int(signum)})\n"
+        "time.sleep(0.2)\n"
+        "sys.exit(code)\n"
+    )
+    assert run.returncode == 0 and run.stderr == "", (run.returncode, run.stderr)
+    assert run.stdout.startswith("planner ")
