@@ -21,8 +21,10 @@ limits, where θ3 and θ5 can both be outside their (widened) limits on opposite
 scalar and array closed forms used to differ by ~1e-10: an end the refinement accepted was
 refused by ``solve_batch``. The default run draws a few examples; ``-m slow`` many more.
 
-Open (strict xfail, ``TANGENT``): a branch whose feasible θ1 around q is a ~1e-10 rad window
-where the limit margin only touches 0 (a joint exactly on its limit), missed by the search.
+``TANGENT``: a branch whose feasible θ1 around q is a ~1e-10 rad window (θ7 on its limit, θ6
+crossing its own with the opposite slope) inside a grid cell whose other end is feasible: the
+window search used to skip such cells (now cut by ``_split_mixed``; the family of such cases is
+tests/test_ik_armar_tangent.py).
 """
 
 import math
@@ -140,18 +142,16 @@ def test_fold_fixed_cases(arm, ik, numpy_ik, name):
     fold_check(arm, ik, numpy_ik, q, noise)
 
 
-# a held-out draw (also failing on main): on branch σ = +1 q's θ1 is a window of ~1e-10 rad only
-# (θ7 on its upper limit, θ6 1e-8 above its lower one, θ3 0.027 from −π, θ4 = 1.66; the margin
-# peaks at 4e-16 there): that branch's intervals miss it (the union holds q's θ1 through σ = −1),
-# and nearest(T, q_ref) answers 0.0227 from q_ref against q's 0.0175
+# a held-out draw: on branch σ = +1 q's θ1 is a window of ~3e-10 rad only (θ7 on its upper
+# limit, θ6 1e-8 above its lower one, θ3 0.027 from −π, θ4 = 1.66; the margin peaks at 4e-16
+# there) in a cell whose upper end is feasible: that branch's intervals missed it (the union
+# holds q's θ1 through σ = −1), and nearest(T, q_ref) answered 0.0227 from q_ref against q's 0.0175
 TANGENT = [-0.42802311741218335, 0.08280878231374511, -3.1686677925807913, 1.6635914175819548,
            4.71975912689199, -0.7853981533974482, 0.7853981633974483]  # fmt: skip
 TANGENT_REF = [-0.41946199765318076, 0.07396634551853438, -3.1615443491735746, 1.6647816820222952,
                4.711732665575739, -0.783127748565962, 0.7795407738504156]  # fmt: skip
-WINDOW = "a θ1 window of ~1e-10 rad where the margin only touches 0: the window search misses it"
 
 
-@pytest.mark.xfail(strict=True, reason=WINDOW)
 def test_tangent_window(arm, ik, numpy_ik):
     q, q_ref = np.array(TANGENT), np.array(TANGENT_REF)
     T = arm.fk(q)

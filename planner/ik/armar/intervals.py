@@ -48,7 +48,11 @@ Between two grid points (step ≈ 2.6 mrad by default) feasibility could change 
 narrow feasible window, or a narrow infeasible dip. These are searched for with the
 margins of θ3, θ5, θ6, θ7 (signed distances to the ranges, continuous in θ1): around
 grid extrema of a margin that could cross 0 within a cell, and in cells whose two ends
-violate different joints (see ``_hidden_windows``). That search assumes the margins are
+violate different joints (see ``_hidden_windows``). A cell whose ends differ in feasibility
+is first cut into 8 where a joint within its limits at both ends could leave them inside
+(``_split_mixed``): a window or dip there (with a joint on its limit and another crossing its
+own at the same θ1, a window of ~1e-10 rad) then lies in a cell whose ends agree, which that
+search covers. That search assumes the margins are
 smooth on the scale of a cell; cells over which a margin changes by more than 0.05 rad
 are subdivided first (``_subdivide``: near the stretched arm θ3 and θ5 turn by ~0.6 rad
 per cell). It is a safeguard, not a proof: a window narrower than a cell with a sharper
@@ -77,6 +81,7 @@ N_SCAN = 1200  # grid points over the full θ1 range (π rad for Table I)
 _SMOOTH = 0.05  # rad: a cell over which a limit margin changes more than this is subdivided
 _SUBDIV_MAX = 32  # sub-cells per cell and round
 _SUBDIV_ROUNDS = 3
+_MIXED_SPLIT = 8  # sub-cells per cell of mixed feasibility that may hide a window (_split_mixed)
 _SECTIONS = 33
 _CLOSED = [0, 1, 3]  # θ1, θ2, θ4: the limits with closed-form events
 # a root c within this of ±1 also puts ψ (ψ + π) on the grid: there the event's two θ1 meet,
@@ -232,6 +237,9 @@ def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN, window=Non
         theta = np.insert(theta, int(np.searchsorted(theta, known)), known)
     q, exists, inlim, margin = solve_arrays(lengths, lower, upper, w, R, theta, margins=True)
     theta, q, exists, inlim, margin = _subdivide(lengths, lower, upper, w, R, theta, q, exists, inlim, margin)
+    theta, q, exists, inlim, margin = _split_mixed(
+        lengths, lower, upper, w, R, theta, q, exists, inlim, margin
+    )
     ok = exists & inlim.all(axis=-1)
     hidden = _hidden_windows(lengths, lower, upper, w, R, theta, exists & inlim[..., _CLOSED].all(-1), margin)
     if hidden.size:
@@ -255,25 +263,72 @@ def _subdivide(lengths, lower, upper, w, R, theta, q, exists, inlim, margin):
     θ1: ~0.6 rad per 1-mrad cell, with infeasible dips narrower than a cell inside. Returns
     the grid and its evaluation (θ (M,), q, exists, inlim, margin) with the new points.
     """
+    grid = (theta, q, exists, inlim, margin)
     for _ in range(_SUBDIV_ROUNDS):
+        theta, q, exists, inlim, margin = grid
         base = exists & inlim[..., _CLOSED].all(axis=-1)
         both = base[:-1] & base[1:]
         with np.errstate(invalid="ignore"):
             change = np.where(both[..., None], np.abs(np.diff(margin, axis=0)), 0.0).max(axis=(1, 2))
         k = np.minimum(np.ceil(change / _SMOOTH), _SUBDIV_MAX).astype(int)
-        cells = np.flatnonzero(k > 1)
-        if not cells.size:
+        if not np.any(k > 1):
             break
-        new = np.concatenate(
-            [theta[c] + (theta[c + 1] - theta[c]) * (np.arange(1, k[c]) / k[c]) for c in cells]
-        )
-        parts = solve_arrays(lengths, lower, upper, w, R, new, margins=True)
-        order = np.argsort(np.concatenate([theta, new]), kind="stable")
-        theta, q, exists, inlim, margin = (
-            np.concatenate([old, add])[order]
-            for old, add in zip((theta, q, exists, inlim, margin), (new, *parts), strict=True)
-        )
-    return theta, q, exists, inlim, margin
+        grid = _cut_cells(lengths, lower, upper, w, R, grid, k)
+    return grid
+
+
+def _split_mixed(lengths, lower, upper, w, R, theta, q, exists, inlim, margin):
+    """Cut the cells with one feasible end where another joint could dip to its limit inside.
+
+    In a cell whose ends differ in feasibility the end refinement finds one change; two more
+    (a feasible window inside the infeasible part, or an infeasible dip inside the feasible
+    part) need a joint k that is within its limits at both ends to leave them inside:
+    min(m_k at the ends) − 2 S_k ≤ 0 (m_k, S_k as in :func:`_hidden_windows`). Such a cell is
+    cut into ``_MIXED_SPLIT`` equal sub-cells, for up to 3 rounds, so that the window or dip
+    lies in a cell whose ends agree, which :func:`_hidden_windows` searches. (A joint on its
+    limit at q while another crosses its own there with the opposite slope leaves a window of
+    ~1e-10 rad around q's θ1 in such a cell: ``TANGENT`` in tests/test_ik_armar_fold.py.)
+    Returns the grid and its evaluation (θ (M,), q, exists, inlim, margin) with the new points.
+    """
+    grid = (theta, q, exists, inlim, margin)
+    for _ in range(_SUBDIV_ROUNDS):
+        theta, q, exists, inlim, margin = grid
+        m, S, both = _cell_bounds(exists & inlim[..., _CLOSED].all(axis=-1), margin)
+        with np.errstate(invalid="ignore"):
+            neg = m < 0
+            feas = ~np.any(neg, axis=-1)
+            inside = ~neg[:-1] & ~neg[1:]  # (M − 1, 2, 4): joint k within its limits at both ends
+            dip = inside & (np.fmin(m[:-1], m[1:]) - 2.0 * S <= 0)
+        flagged = (both & (feas[:-1] != feas[1:]) & np.any(dip, axis=-1)).any(axis=1)
+        if not flagged.any():
+            break
+        grid = _cut_cells(lengths, lower, upper, w, R, grid, np.where(flagged, _MIXED_SPLIT, 1))
+    return grid
+
+
+def _cut_cells(lengths, lower, upper, w, R, grid, k):
+    """Cut cell c of the grid (θ, q, exists, inlim, margin) into k[c] equal sub-cells; the new grid."""
+    theta = grid[0]
+    cells = np.flatnonzero(k > 1)
+    new = np.concatenate([theta[c] + (theta[c + 1] - theta[c]) * (np.arange(1, k[c]) / k[c]) for c in cells])
+    parts = solve_arrays(lengths, lower, upper, w, R, new, margins=True)
+    order = np.argsort(np.concatenate([theta, new]), kind="stable")
+    return tuple(np.concatenate([old, add])[order] for old, add in zip(grid, (new, *parts), strict=True))
+
+
+def _cell_bounds(base_ok, margin):
+    """Return (m, S, both), the margins per grid cell.
+
+    m (M, 2, 4) the margins plus LIMIT_TOL, NaN where θ1, θ2 or θ4 fail; S (M − 1, 2, 4) the
+    largest change of each over its cell and the two neighbouring cells (a local Lipschitz
+    estimate); both (M − 1, 2) the cell's two ends within θ1, θ2, θ4.
+    """
+    m = np.where(base_ok[..., None], margin + LIMIT_TOL, np.nan)
+    d = np.abs(np.diff(m, axis=0))  # change over each cell
+    dpad = np.concatenate([d[:1], d, d[-1:]], axis=0)
+    with np.errstate(invalid="ignore"):
+        S = np.fmax(np.fmax(dpad[:-2], dpad[1:-1]), dpad[2:])
+    return m, S, base_ok[:-1] & base_ok[1:]
 
 
 def _hidden_windows(lengths, lower, upper, w, R, theta, base_ok, margin) -> np.ndarray:
@@ -295,13 +350,9 @@ def _hidden_windows(lengths, lower, upper, w, R, theta, base_ok, margin) -> np.n
     # both branches at once: arrays (M, 2, 4) of the margins, (M − 1, 2, 4) per cell
     # the margins plus LIMIT_TOL: ≥ 0 exactly where a joint counts as within its limits (as the
     # grid's feasibility; a joint on its limit computed −1e-15 outside is not a violation)
-    m = np.where(base_ok[..., None], margin + LIMIT_TOL, np.nan)
-    d = np.abs(np.diff(m, axis=0))  # change over each cell
-    dpad = np.concatenate([d[:1], d, d[-1:]], axis=0)
+    m, S, both = _cell_bounds(base_ok, margin)
     with np.errstate(invalid="ignore"):
-        S = np.fmax(np.fmax(dpad[:-2], dpad[1:-1]), dpad[2:])
         lo_end, hi_end = np.fmin(m[:-1], m[1:]), np.fmax(m[:-1], m[1:])
-        both = base_ok[:-1] & base_ok[1:]  # (M − 1, 2)
         neg = m < 0
         feas = ~np.any(neg, axis=-1)
         viol_any = neg[:-1] | neg[1:]

@@ -44,6 +44,7 @@
 #define SMOOTH 0.05 /* rad: a cell over which a limit margin changes more is subdivided */
 #define SUBDIV_MAX 32
 #define SUBDIV_ROUNDS 3
+#define MIXED_SPLIT 8 /* intervals._MIXED_SPLIT */
 
 static const double TWO_PI = 2.0 * 3.141592653589793;
 static const double PI = 3.141592653589793;
@@ -810,21 +811,31 @@ static int section_search(const Pose *P, double a, double b, int s, double sign,
     return 1;
 }
 
+/* the change of each margin of branch s over each cell into d (M − 1, 4): −∞ where an end fails
+ * θ1, θ2 or θ4 (the NaN of the Python version, which no comparison below accepts either) */
+static void cell_changes(const Grid *g, int s, double (*d)[4]) {
+    for (int c = 0; c + 1 < g->n; c++) {
+        const Point *p0 = &g->pt[2 * c + s], *p1 = &g->pt[2 * (c + 1) + s];
+        for (int k = 0; k < 4; k++) d[c][k] = (p0->base && p1->base) ? fabs(p1->mg[k] - p0->mg[k]) : -INFINITY;
+    }
+}
+
+/* intervals._cell_bounds' S: the largest change of margin k over cell c and its two neighbours */
+static double cell_bound(double (*d)[4], int M, int c, int k) {
+    int cl = c > 0 ? c - 1 : 0, cr = c + 2 < M ? c + 1 : c;
+    return dmax(dmax(d[cl][k], d[c][k]), d[cr][k]);
+}
+
 /* intervals._hidden_windows: cells where feasibility may differ from both ends (see there; the
  * margins plus LIMIT_TOL, ≥ 0 where a joint counts as within its limits) */
 static int hidden_windows(const Pose *P, const Grid *g, Vec *hits) {
     int M = g->n;
     if (M < 2) return 1;
-    /* change of each margin over each cell (−∞ where an end fails θ1, θ2 or θ4: the NaN of
-     * the Python version, which no comparison below accepts either) */
     double(*d)[4] = malloc((size_t)(M - 1) * sizeof(*d));
     if (!d) return 0;
     int okay = 1;
     for (int s = 0; s < 2 && okay; s++) {
-        for (int c = 0; c + 1 < M; c++) {
-            const Point *p0 = &g->pt[2 * c + s], *p1 = &g->pt[2 * (c + 1) + s];
-            for (int k = 0; k < 4; k++) d[c][k] = (p0->base && p1->base) ? fabs(p1->mg[k] - p0->mg[k]) : -INFINITY;
-        }
+        cell_changes(g, s, d);
         for (int pass = 0; pass < 2 && okay; pass++) { /* windows, then dips (the Python order) */
             for (int c = 0; c + 1 < M; c++) {
                 const Point *p0 = &g->pt[2 * c + s], *p1 = &g->pt[2 * (c + 1) + s];
@@ -835,11 +846,9 @@ static int hidden_windows(const Pose *P, const Grid *g, Vec *hits) {
                     feas1 &= !(p1->mg[k] + LIMIT_TOL < 0.0);
                 }
                 if (pass == 0 ? (feas0 || feas1) : !(feas0 && feas1)) continue;
-                int cl = c > 0 ? c - 1 : 0, cr = c + 2 < M ? c + 1 : c;
                 int search = pass == 0;
                 for (int k = 0; k < 4; k++) {
-                    /* S: the largest change of margin k over the cell and its two neighbours */
-                    double S = dmax(dmax(d[cl][k], d[c][k]), d[cr][k]);
+                    double S = cell_bound(d, M, c, k);
                     if (pass == 0) {
                         double m0 = p0->mg[k] + LIMIT_TOL, m1 = p1->mg[k] + LIMIT_TOL;
                         if ((m0 < 0.0 || m1 < 0.0) && !(dmax(m0, m1) + 2.0 * S >= 0.0)) search = 0;
@@ -1054,6 +1063,54 @@ static int subdivide(const Pose *P, Grid *g) {
     return 1;
 }
 
+/* intervals._split_mixed: a cell whose ends differ in feasibility (both within θ1, θ2, θ4) where
+ * a joint within its limits at both ends could leave them inside (min of its margins plus
+ * LIMIT_TOL at the ends − 2 S ≤ 0) is cut into MIXED_SPLIT equal sub-cells, up to
+ * SUBDIV_ROUNDS rounds: a window or dip there then lies in a cell whose ends agree */
+static int split_mixed(const Pose *P, Grid *g) {
+    for (int round = 0; round < SUBDIV_ROUNDS; round++) {
+        int M = g->n;
+        if (M < 2) return 1;
+        double(*ds)[4] = malloc((size_t)(M - 1) * sizeof(*ds));
+        int *cut = calloc((size_t)(M - 1), sizeof(int));
+        if (!ds || !cut) {
+            free(ds);
+            free(cut);
+            return 0;
+        }
+        for (int s = 0; s < 2; s++) {
+            cell_changes(g, s, ds);
+            for (int c = 0; c + 1 < M; c++) {
+                const Point *p0 = &g->pt[2 * c + s], *p1 = &g->pt[2 * (c + 1) + s];
+                if (!(p0->base && p1->base)) continue;
+                int feas0 = 1, feas1 = 1, dip = 0;
+                for (int k = 0; k < 4; k++) {
+                    double m0 = p0->mg[k] + LIMIT_TOL, m1 = p1->mg[k] + LIMIT_TOL;
+                    feas0 &= !(m0 < 0.0);
+                    feas1 &= !(m1 < 0.0);
+                    if (!(m0 < 0.0) && !(m1 < 0.0) && dmin(m0, m1) - 2.0 * cell_bound(ds, M, c, k) <= 0.0) dip = 1;
+                }
+                if (feas0 != feas1 && dip) cut[c] = 1;
+            }
+        }
+        Vec add = {0, 0, NULL};
+        int okay = 1;
+        for (int c = 0; c + 1 < M && okay; c++) {
+            if (!cut[c]) continue;
+            double a = g->th[c], b = g->th[c + 1];
+            for (int i = 1; i < MIXED_SPLIT && okay; i++) okay = vec_push(&add, a + (b - a) * ((double)i / MIXED_SPLIT));
+        }
+        free(ds);
+        free(cut);
+        int n_add = add.n;
+        okay = okay && grid_insert(P, g, &add);
+        free(add.v);
+        if (!okay) return 0;
+        if (!n_add) break;
+    }
+    return 1;
+}
+
 /* the whole scan: grid, hidden windows, and the refined intervals of both branches */
 typedef struct {
     Grid g;
@@ -1071,7 +1128,7 @@ static void scan_free(Scan *sc) {
 static int run_scan(const Pose *P, const double *window, int n_scan, const double *known, Scan *sc) {
     memset(sc, 0, sizeof(*sc));
     Vec hits = {0, 0, NULL};
-    int okay = build_grid(P, window, n_scan, known, &sc->g) && subdivide(P, &sc->g) && hidden_windows(P, &sc->g, &hits) &&
+    int okay = build_grid(P, window, n_scan, known, &sc->g) && subdivide(P, &sc->g) && split_mixed(P, &sc->g) && hidden_windows(P, &sc->g, &hits) &&
                grid_insert(P, &sc->g, &hits);
     free(hits.v);
     if (!okay) return 0;
