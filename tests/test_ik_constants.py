@@ -54,6 +54,7 @@ PAIRS = [
     ("SMOOTH", intervals._SMOOTH),
     ("SUBDIV_MAX", intervals._SUBDIV_MAX),
     ("SUBDIV_ROUNDS", intervals._SUBDIV_ROUNDS),
+    ("MIXED_SPLIT", intervals._MIXED_SPLIT),
     ("FD_STEP", armar._FD_STEP),
     ("NEWTON_ITERS", armar._NEWTON_ITERS),
     ("SAME_TOL", armar._SAME_TOL),
