@@ -707,8 +707,12 @@ def _wrap35(x: float, lo: float) -> float:
     return lo - _WRAP_SLACK + (x - lo + _WRAP_SLACK) % _TWO_PI
 
 
-def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins: bool = False):
+def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins: bool = False, branch=None):
     """Vectorized closed form: w (..., 3), R (..., 3, 3), θ1 (...) broadcast together.
+
+    ``branch`` (an index 0 or 1 per θ1, broadcast with it; None: both) is the one branch
+    wanted at each θ1: where the branches meet (:func:`fold_member`, one scalar search per row
+    and branch) only that one is searched, and the other's row is the plain closed form's.
 
     Returns
     -------
@@ -838,7 +842,8 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
         far = np.minimum(m, m2) < -2.0 * REACH_GAIN * ex(reach)
         fold |= banded & ~(clear | far).all(axis=-1)
     if np.any(fold):  # the branches meet (is_fold) or banded: the scalar fold_member there (few points)
-        _fold_rows(lengths, lower, upper, w, R, np.broadcast_to(th1, shape), fold, q, inlim, margin)
+        wanted = None if branch is None else np.broadcast_to(branch, shape)
+        _fold_rows(lengths, lower, upper, w, R, np.broadcast_to(th1, shape), fold, q, inlim, margin, wanted)
     if clip:
         _clip_arrays(q, lower, upper)
     np.copyto(q, np.nan, where=~exists[..., None])
@@ -870,11 +875,12 @@ def _snap_arrays(gamma, delta, s_d, c_g, s_g, sig, th2, c2, s2, lower, upper):
     return th2, c2, s2
 
 
-def _fold_rows(lengths, lower, upper, w, R, th1, fold, q, inlim, margin) -> None:
+def _fold_rows(lengths, lower, upper, w, R, th1, fold, q, inlim, margin, branch=None) -> None:
     """Replace, in place, the rows of :func:`solve_arrays` at folds by :func:`fold_member`'s.
 
     ``fold`` (shape of θ1) marks them; q (..., 2, 7) unclipped, inlim (..., 2, 7) and margin
-    (..., 2, 4) (or None) are rewritten there for both branches.
+    (..., 2, 4) (or None) are rewritten there for both branches, or for the one ``branch``
+    (shape of θ1, 0 or 1) names.
     """
     lo_l, hi_l = lower.tolist(), upper.tolist()
     ws = np.broadcast_to(np.asarray(w, dtype=float), fold.shape + (3,))
@@ -884,7 +890,7 @@ def _fold_rows(lengths, lower, upper, w, R, th1, fold, q, inlim, margin) -> None
         elbow = _elbow(lengths, wl, t)
         if elbow is None or not (is_fold(elbow) or is_banded(lengths, elbow)):
             continue
-        for s in (0, 1):
+        for s in (0, 1) if branch is None else (int(branch[idx]),):
             x = np.array(fold_member(lengths, lo_l, hi_l, wl, Rl, elbow, t, s)[0])
             q[idx + (s,)] = x
             widen = np.zeros(7)

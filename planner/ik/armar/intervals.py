@@ -242,9 +242,10 @@ def scan_theta1(lengths, lower, upper, w, R, *, n_scan: int = N_SCAN, window=Non
     )
     ok = exists & inlim.all(axis=-1)
     hidden = _hidden_windows(lengths, lower, upper, w, R, theta, exists & inlim[..., _CLOSED].all(-1), margin)
-    if hidden.size:
-        theta = np.sort(np.concatenate([theta, hidden]))
-        q, exists, inlim = solve_arrays(lengths, lower, upper, w, R, theta)
+    if hidden.size:  # evaluated and merged into the grid (its own points as they are)
+        theta, q, exists, inlim, margin = _with_points(
+            lengths, lower, upper, w, R, (theta, q, exists, inlim, margin), hidden
+        )
         ok = exists & inlim.all(axis=-1)
     branch = (
         _refine(lengths, lower, upper, w, R, theta, ok[:, 0], 0),
@@ -311,8 +312,13 @@ def _cut_cells(lengths, lower, upper, w, R, grid, k):
     theta = grid[0]
     cells = np.flatnonzero(k > 1)
     new = np.concatenate([theta[c] + (theta[c + 1] - theta[c]) * (np.arange(1, k[c]) / k[c]) for c in cells])
+    return _with_points(lengths, lower, upper, w, R, grid, new)
+
+
+def _with_points(lengths, lower, upper, w, R, grid, new):
+    """Return the grid (θ, q, exists, inlim, margin) with the θ1 values ``new`` evaluated and merged in."""
     parts = solve_arrays(lengths, lower, upper, w, R, new, margins=True)
-    order = np.argsort(np.concatenate([theta, new]), kind="stable")
+    order = np.argsort(np.concatenate([grid[0], new]), kind="stable")
     return tuple(np.concatenate([old, add])[order] for old, add in zip(grid, (new, *parts), strict=True))
 
 
@@ -391,7 +397,7 @@ def _section_search(lengths, lower, upper, w, R, a, b, br, sign) -> np.ndarray:
             break
         rows = np.arange(len(a))
         pts = a[:, None] + (b - a)[:, None] * frac
-        _, ex, il, mg = solve_arrays(lengths, lower, upper, w, R, pts, margins=True)
+        _, ex, il, mg = solve_arrays(lengths, lower, upper, w, R, pts, margins=True, branch=br[:, None])
         ex, il, mg = ex[rows, :, br], il[rows, :, br], mg[rows, :, br]  # the bracket's branch
         feas = ex & il.all(axis=-1)
         hit = feas == (sign > 0)[:, None]  # feasible points for windows, infeasible for dips
