@@ -27,24 +27,18 @@ import math
 
 import numpy as np
 import pytest
-from conftest import dense_min, derandomized
+from conftest import derandomized
 from hypothesis import given
 from hypothesis import strategies as st
+from test_ik_armar_fold import TANGENT, fold_check, in_intervals, self_tol
 
 import planner as pl
 
 ARM = pl.robots.armar7()
 LO, HI = np.asarray(ARM.lower, float), np.asarray(ARM.upper, float)
 ON_LIMIT = [1, 2, 4, 5, 6]  # θ2, θ3, θ5, θ6, θ7
-FAST = derandomized(8)
-NEAR = derandomized(40)
+FAST = derandomized(12)
 SLOW = derandomized(120)
-
-
-@pytest.fixture(scope="module")
-def numpy_ik(arm):
-    """ArmarIK on its NumPy path (the compiled θ1 search not used)."""
-    return pl.ik.ArmarIK(arm, compiled=False)
 
 
 @st.composite
@@ -67,19 +61,14 @@ def on_a_limit(draw, j: int):
     return q, noise
 
 
-# tests/test_ik_armar_fold.py's TANGENT: θ7 on its upper limit, θ6 1e-8 above its lower one, θ3
-# 0.027 from −π (a reach event 2.8e-4 rad from q's θ1, in the same grid cell as its window)
-TANGENT = np.array([-0.42802311741218335, 0.08280878231374511, -3.1686677925807913, 1.6635914175819548,
-                    4.71975912689199, -0.7853981533974482, 0.7853981633974483])  # fmt: skip
-
-
 @st.composite
 def near_tangent(draw):
-    """Draw (q, noise) around ``TANGENT``: θ1, θ2, θ4, θ5 moved by up to 0.1 rad, θ3 0.005 … 0.05 from −π.
+    """Draw (q, noise) around ``TANGENT`` (tests/test_ik_armar_fold.py), θ7 on its upper limit.
 
-    θ7 on its upper limit, θ6 10^x above its lower one (x ∈ [−10, −7]); noise (7,) [rad] as above.
+    θ1, θ2, θ4, θ5 moved by up to 0.1 rad, θ3 0.005 … 0.05 from −π (a reach event a cell or less
+    from q's θ1), θ6 10^x above its lower limit (x ∈ [−10, −7]); noise (7,) [rad] as above.
     """
-    q = TANGENT.copy()
+    q = np.array(TANGENT)
     q[[0, 1, 3, 4]] += np.array(draw(st.lists(st.floats(-0.1, 0.1), min_size=4, max_size=4)))
     q[2] = -math.pi - 10.0 ** draw(st.floats(-2.3, -1.3))
     q[5] = LO[5] + 10.0 ** draw(st.floats(-10.0, -7.0))
@@ -91,58 +80,48 @@ def near_tangent(draw):
 
 
 def tangent_check(arm, ik, numpy_ik, q, noise) -> None:
+    """Check that q's branch holds q's θ1 on both paths, then the fold family's checks (``fold_check``)."""
     T = arm.fk(q)
-    q_ref = np.clip(q + noise, LO, HI)
-    tol = 1e-11 + 1e-12 / math.sin(q[3]) ** 2
     Q, ok = ik.solve_batch(T[None], [q[0]])
     dev = np.where(ok[0], np.abs(Q[0] - q).max(axis=1), np.inf)
     b = int(np.argmin(dev))
-    assert dev[b] <= tol, (q.tolist(), dev.tolist())
-    sigma = 1 if b == 0 else -1
-    answers, intervals = [], []
+    assert dev[b] <= self_tol(q), (q.tolist(), dev.tolist())
     for solver in (ik, numpy_ik):
-        ivs = solver.intervals(T, branch=sigma)
-        assert any(lo - 1e-12 <= q[0] <= hi + 1e-12 for lo, hi in ivs), (solver.compiled, q.tolist(), ivs)
-        s = solver.nearest(T, q)
-        assert np.abs(s - q).max() <= tol, (solver.compiled, q.tolist(), (s - q).tolist())
-        s = solver.nearest(T, q_ref)
-        F = arm.fk(s)
-        assert np.abs(F[:3, 3] - T[:3, 3]).max() < 1e-9 and np.abs(F[:3, :3] - T[:3, :3]).max() < 1e-9
-        assert np.all(s >= LO) and np.all(s <= HI)
-        d = float(np.linalg.norm(s - q_ref))
-        assert d <= float(np.linalg.norm(q - q_ref)) + 1e-9, (solver.compiled, q.tolist(), q_ref.tolist())
-        answers.append(s)
-        intervals.append(solver.intervals(T))
-    d = float(np.linalg.norm(answers[0] - q_ref))
-    assert d <= dense_min(ik, T, q_ref, LO[0], HI[0], 4001) + 1e-9, (q.tolist(), q_ref.tolist())
-    assert np.abs(answers[0] - answers[1]).max() <= 1e-9, (q.tolist(), q_ref.tolist())
-    a, b_ = intervals
-    assert len(a) == len(b_) and np.allclose(a, b_, rtol=0.0, atol=1e-9), (a, b_)
+        ivs = solver.intervals(T, branch=1 if b == 0 else -1)
+        assert in_intervals(q[0], ivs), (solver.compiled, q.tolist(), ivs)
+    fold_check(arm, ik, numpy_ik, q, noise)
 
 
-@pytest.mark.parametrize("j", ON_LIMIT)
+@pytest.fixture(scope="module")
+def numpy_ik(arm):
+    """ArmarIK on its NumPy path (the compiled θ1 search not used)."""
+    return pl.ik.ArmarIK(arm, compiled=False)
+
+
+FAMILIES = {f"theta{j + 1}": lambda j=j: on_a_limit(j) for j in ON_LIMIT} | {"near": near_tangent}
+
+
+# the slow run's near draw that failed before (shrunk): TANGENT with θ3 10^−1.5 from −π and θ6 1e-7
+# above its limit; on branch σ = +1 q's θ1 is a 2.3e-9 rad window, missing from its intervals
+NEAR_FIXED = [-0.42802311741218335, 0.08280878231374511, -3.173215430191477, 1.6635914175819548,
+              4.71975912689199, -0.7853980633974483, 0.7853981633974483]  # fmt: skip
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.01])
+def test_near_tangent_fixed(arm, ik, numpy_ik, noise):
+    tangent_check(arm, ik, numpy_ik, np.array(NEAR_FIXED), noise * np.sin(np.arange(1.0, 8.0)))
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
 @FAST
 @given(data=st.data())
-def test_tangent_family(arm, ik, numpy_ik, j, data):
-    tangent_check(arm, ik, numpy_ik, *data.draw(on_a_limit(j)))
+def test_tangent_family(arm, ik, numpy_ik, family, data):
+    tangent_check(arm, ik, numpy_ik, *data.draw(FAMILIES[family]()))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("j", ON_LIMIT)
+@pytest.mark.parametrize("family", sorted(FAMILIES))
 @SLOW
 @given(data=st.data())
-def test_tangent_family_many(arm, ik, numpy_ik, j, data):
-    tangent_check(arm, ik, numpy_ik, *data.draw(on_a_limit(j)))
-
-
-@NEAR
-@given(case=near_tangent())
-def test_near_tangent(arm, ik, numpy_ik, case):
-    tangent_check(arm, ik, numpy_ik, *case)
-
-
-@pytest.mark.slow
-@SLOW
-@given(case=near_tangent())
-def test_near_tangent_many(arm, ik, numpy_ik, case):
-    tangent_check(arm, ik, numpy_ik, *case)
+def test_tangent_family_many(arm, ik, numpy_ik, family, data):
+    tangent_check(arm, ik, numpy_ik, *data.draw(FAMILIES[family]()))
