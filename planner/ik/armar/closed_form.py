@@ -885,24 +885,32 @@ def _fold_rows(lengths, lower, upper, w, R, th1, fold, q, inlim, margin, branch=
     lo_l, hi_l = lower.tolist(), upper.tolist()
     ws = np.broadcast_to(np.asarray(w, dtype=float), fold.shape + (3,))
     Rs = np.broadcast_to(np.asarray(R, dtype=float), fold.shape + (3, 3))
+    at, rows, extra, pair = [], [], [], []  # the (index, branch), member, conditioned_tol, pair_margin
     for idx in zip(*np.nonzero(fold), strict=True):
         wl, Rl, t = ws[idx].tolist(), Rs[idx].tolist(), float(th1[idx])
         elbow = _elbow(lengths, wl, t)
         if elbow is None or not (is_fold(elbow) or is_banded(lengths, elbow)):
             continue
         for s in (0, 1) if branch is None else (int(branch[idx]),):
-            x = np.array(fold_member(lengths, lo_l, hi_l, wl, Rl, elbow, t, s)[0])
-            q[idx + (s,)] = x
-            widen = np.zeros(7)
-            widen[[2, 4]] = conditioned_tol(math.sin(x[3]))
-            pair = pair_margin(x[2], x[4], lo_l, hi_l)
-            inside = (x >= lower - LIMIT_TOL - widen) & (x <= upper + LIMIT_TOL + widen)
-            inside[[2, 4]] &= pair >= -LIMIT_TOL
-            inlim[idx + (s,)] = inside
-            if margin is not None:
-                m = _circular_margin(x[_SCANNED], lower[_SCANNED], upper[_SCANNED])
-                m[:2] = np.minimum(m[:2] + widen[2], pair)
-                margin[idx + (s,)] = m
+            x = fold_member(lengths, lo_l, hi_l, wl, Rl, elbow, t, s)[0]
+            at.append(idx + (s,))
+            rows.append(x)
+            extra.append(conditioned_tol(math.sin(x[3])))
+            pair.append(pair_margin(x[2], x[4], lo_l, hi_l))
+    if not rows:
+        return
+    X, ext, pr = np.array(rows), np.array(extra), np.array(pair)
+    where = tuple(np.array(at).T)
+    widen = np.zeros_like(X)
+    widen[:, 2] = widen[:, 4] = ext
+    inside = (X >= lower - LIMIT_TOL - widen) & (X <= upper + LIMIT_TOL + widen)
+    inside[:, [2, 4]] &= (pr >= -LIMIT_TOL)[:, None]
+    q[where] = X
+    inlim[where] = inside
+    if margin is not None:
+        m = _circular_margin(X[:, _SCANNED], lower[_SCANNED], upper[_SCANNED])
+        m[:, :2] = np.minimum(m[:, :2] + ext[:, None], pr[:, None])
+        margin[where] = m
 
 
 def _circular_margin(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
