@@ -1083,14 +1083,16 @@ static int split_mixed(const Pose *P, Grid *g) {
             for (int c = 0; c + 1 < M; c++) {
                 const Point *p0 = &g->pt[2 * c + s], *p1 = &g->pt[2 * (c + 1) + s];
                 if (!(p0->base && p1->base)) continue;
-                int feas0 = 1, feas1 = 1, dip = 0;
+                int feas0 = 1, feas1 = 1;
+                for (int k = 0; k < 4; k++) {
+                    feas0 &= !(p0->mg[k] + LIMIT_TOL < 0.0);
+                    feas1 &= !(p1->mg[k] + LIMIT_TOL < 0.0);
+                }
+                if (feas0 == feas1) continue;
                 for (int k = 0; k < 4; k++) {
                     double m0 = p0->mg[k] + LIMIT_TOL, m1 = p1->mg[k] + LIMIT_TOL;
-                    feas0 &= !(m0 < 0.0);
-                    feas1 &= !(m1 < 0.0);
-                    if (!(m0 < 0.0) && !(m1 < 0.0) && dmin(m0, m1) - 2.0 * cell_bound(ds, M, c, k) <= 0.0) dip = 1;
+                    if (!(m0 < 0.0) && !(m1 < 0.0) && dmin(m0, m1) - 2.0 * cell_bound(ds, M, c, k) <= 0.0) cut[c] = 1;
                 }
-                if (feas0 != feas1 && dip) cut[c] = 1;
             }
         }
         Vec add = {0, 0, NULL};
