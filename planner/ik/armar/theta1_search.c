@@ -820,6 +820,13 @@ static void cell_changes(const Grid *g, int s, double (*d)[4]) {
     }
 }
 
+/* the margins of θ3, θ5, θ6, θ7 at a grid point all within LIMIT_TOL of their limits (≥ −LIMIT_TOL) */
+static int margins_within(const Point *p) {
+    for (int k = 0; k < 4; k++)
+        if (p->mg[k] + LIMIT_TOL < 0.0) return 0;
+    return 1;
+}
+
 /* intervals._cell_bounds' S: the largest change of margin k over cell c and its two neighbours */
 static double cell_bound(double (*d)[4], int M, int c, int k) {
     int cl = c > 0 ? c - 1 : 0, cr = c + 2 < M ? c + 1 : c;
@@ -840,11 +847,7 @@ static int hidden_windows(const Pose *P, const Grid *g, Vec *hits) {
             for (int c = 0; c + 1 < M; c++) {
                 const Point *p0 = &g->pt[2 * c + s], *p1 = &g->pt[2 * (c + 1) + s];
                 if (!(p0->base && p1->base)) continue;
-                int feas0 = 1, feas1 = 1;
-                for (int k = 0; k < 4; k++) {
-                    feas0 &= !(p0->mg[k] + LIMIT_TOL < 0.0);
-                    feas1 &= !(p1->mg[k] + LIMIT_TOL < 0.0);
-                }
+                int feas0 = margins_within(p0), feas1 = margins_within(p1);
                 if (pass == 0 ? (feas0 || feas1) : !(feas0 && feas1)) continue;
                 int search = pass == 0;
                 for (int k = 0; k < 4; k++) {
@@ -1083,12 +1086,7 @@ static int split_mixed(const Pose *P, Grid *g) {
             for (int c = 0; c + 1 < M; c++) {
                 const Point *p0 = &g->pt[2 * c + s], *p1 = &g->pt[2 * (c + 1) + s];
                 if (!(p0->base && p1->base)) continue;
-                int feas0 = 1, feas1 = 1;
-                for (int k = 0; k < 4; k++) {
-                    feas0 &= !(p0->mg[k] + LIMIT_TOL < 0.0);
-                    feas1 &= !(p1->mg[k] + LIMIT_TOL < 0.0);
-                }
-                if (feas0 == feas1) continue;
+                if (margins_within(p0) == margins_within(p1)) continue;
                 for (int k = 0; k < 4; k++) {
                     double m0 = p0->mg[k] + LIMIT_TOL, m1 = p1->mg[k] + LIMIT_TOL;
                     if (!(m0 < 0.0) && !(m1 < 0.0) && dmin(m0, m1) - 2.0 * cell_bound(ds, M, c, k) <= 0.0) cut[c] = 1;
