@@ -707,8 +707,12 @@ def _wrap35(x: float, lo: float) -> float:
     return lo - _WRAP_SLACK + (x - lo + _WRAP_SLACK) % _TWO_PI
 
 
-def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins: bool = False):
+def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins: bool = False, branch=None):
     """Vectorized closed form: w (..., 3), R (..., 3, 3), θ1 (...) broadcast together.
+
+    ``branch`` (an index 0 or 1 per θ1, broadcast with it; None: both) is the one branch
+    wanted at each θ1: where the branches meet (:func:`fold_member`, one scalar search per row
+    and branch) only that one is searched, and the other's row is the plain closed form's.
 
     Returns
     -------
@@ -838,7 +842,8 @@ def solve_arrays(lengths, lower, upper, w, R, th1, *, clip: bool = True, margins
         far = np.minimum(m, m2) < -2.0 * REACH_GAIN * ex(reach)
         fold |= banded & ~(clear | far).all(axis=-1)
     if np.any(fold):  # the branches meet (is_fold) or banded: the scalar fold_member there (few points)
-        _fold_rows(lengths, lower, upper, w, R, np.broadcast_to(th1, shape), fold, q, inlim, margin)
+        wanted = None if branch is None else np.broadcast_to(branch, shape)
+        _fold_rows(lengths, lower, upper, w, R, np.broadcast_to(th1, shape), fold, q, inlim, margin, wanted)
     if clip:
         _clip_arrays(q, lower, upper)
     np.copyto(q, np.nan, where=~exists[..., None])
@@ -870,33 +875,42 @@ def _snap_arrays(gamma, delta, s_d, c_g, s_g, sig, th2, c2, s2, lower, upper):
     return th2, c2, s2
 
 
-def _fold_rows(lengths, lower, upper, w, R, th1, fold, q, inlim, margin) -> None:
+def _fold_rows(lengths, lower, upper, w, R, th1, fold, q, inlim, margin, branch=None) -> None:
     """Replace, in place, the rows of :func:`solve_arrays` at folds by :func:`fold_member`'s.
 
     ``fold`` (shape of θ1) marks them; q (..., 2, 7) unclipped, inlim (..., 2, 7) and margin
-    (..., 2, 4) (or None) are rewritten there for both branches.
+    (..., 2, 4) (or None) are rewritten there for both branches, or for the one ``branch``
+    (shape of θ1, 0 or 1) names.
     """
     lo_l, hi_l = lower.tolist(), upper.tolist()
     ws = np.broadcast_to(np.asarray(w, dtype=float), fold.shape + (3,))
     Rs = np.broadcast_to(np.asarray(R, dtype=float), fold.shape + (3, 3))
+    at, rows, extra, pair = [], [], [], []  # the (index, branch), member, conditioned_tol, pair_margin
     for idx in zip(*np.nonzero(fold), strict=True):
         wl, Rl, t = ws[idx].tolist(), Rs[idx].tolist(), float(th1[idx])
         elbow = _elbow(lengths, wl, t)
         if elbow is None or not (is_fold(elbow) or is_banded(lengths, elbow)):
             continue
-        for s in (0, 1):
-            x = np.array(fold_member(lengths, lo_l, hi_l, wl, Rl, elbow, t, s)[0])
-            q[idx + (s,)] = x
-            widen = np.zeros(7)
-            widen[[2, 4]] = conditioned_tol(math.sin(x[3]))
-            pair = pair_margin(x[2], x[4], lo_l, hi_l)
-            inside = (x >= lower - LIMIT_TOL - widen) & (x <= upper + LIMIT_TOL + widen)
-            inside[[2, 4]] &= pair >= -LIMIT_TOL
-            inlim[idx + (s,)] = inside
-            if margin is not None:
-                m = _circular_margin(x[_SCANNED], lower[_SCANNED], upper[_SCANNED])
-                m[:2] = np.minimum(m[:2] + widen[2], pair)
-                margin[idx + (s,)] = m
+        for s in (0, 1) if branch is None else (int(branch[idx]),):
+            x = fold_member(lengths, lo_l, hi_l, wl, Rl, elbow, t, s)[0]
+            at.append(idx + (s,))
+            rows.append(x)
+            extra.append(conditioned_tol(math.sin(x[3])))
+            pair.append(pair_margin(x[2], x[4], lo_l, hi_l))
+    if not rows:
+        return
+    X, ext, pr = np.array(rows), np.array(extra), np.array(pair)
+    where = tuple(np.array(at).T)
+    widen = np.zeros_like(X)
+    widen[:, 2] = widen[:, 4] = ext
+    inside = (X >= lower - LIMIT_TOL - widen) & (X <= upper + LIMIT_TOL + widen)
+    inside[:, [2, 4]] &= (pr >= -LIMIT_TOL)[:, None]
+    q[where] = X
+    inlim[where] = inside
+    if margin is not None:
+        m = _circular_margin(X[:, _SCANNED], lower[_SCANNED], upper[_SCANNED])
+        m[:, :2] = np.minimum(m[:, :2] + ext[:, None], pr[:, None])
+        margin[where] = m
 
 
 def _circular_margin(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
