@@ -448,3 +448,33 @@ def test_cli_export_into_a_folder_says_so(tmp_path, capsys, armar_min_jerk):
     assert main(["export", str(tmp_path / "t.npz"), str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"{tmp_path}: is a folder; give the export file" in err[0], err
+
+
+def _long_stream(samples: int, amplitude: float, frequency: float) -> pl.Trajectory:
+    """A smooth motion of two joints sampled at 1 kHz for (samples - 1) / 1000 s."""
+    t = np.linspace(0.0, (samples - 1) / 1000.0, samples)
+    return pl.Trajectory(t, amplitude * np.sin(frequency * t)[:, None] * [1.0, -2.0])
+
+
+def test_a_long_dense_stream_exports_with_the_fewest_points():
+    """Held out: the fewest points of a 30 s motion sampled at 1 kHz (a retimed stream) were refused.
+
+    The length search evaluated the motion at over 200,000 grid times in one call ("t [s]:
+    expected at most 200000 rows"). The controller's quintic through the points found stays
+    within 1e-6 rad of ``traj.at(t)`` at 1 kHz.
+    """
+    traj = _long_stream(30_001, 0.5, 0.2)
+    assert _resampled_error(export.joint_trajectory(traj), traj) <= 1e-6
+
+
+@pytest.mark.slow
+@settings(max_examples=6, deadline=None, derandomize=True)
+@given(
+    samples=st.integers(30_001, 60_001),
+    amplitude=st.floats(0.05, 1.0),
+    frequency=st.floats(0.05, 0.5),
+)
+def test_long_dense_streams_export_with_the_fewest_points(samples, amplitude, frequency):
+    """The family of the test above: 30-60 s at 1 kHz, amplitudes and frequencies drawn."""
+    traj = _long_stream(samples, amplitude, frequency)
+    assert _resampled_error(export.joint_trajectory(traj), traj) <= 1e-6

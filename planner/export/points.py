@@ -129,7 +129,10 @@ class _Motion:
         """Max |H − p| on a grid of each quintic from a to a + lengths [ns]: lower bounds (C,).
 
         A candidate's grid has 4 times per piece of p it spans, at least 32, at most
-        :data:`_MAX_GRID`.
+        :data:`_MAX_GRID`; p is evaluated on the candidates' grids ``MAX_SAMPLES`` times at a
+        time (a call takes no more). Held out: a 60 s motion of 60,001 samples (a retimed 1 kHz
+        stream) put 216,252 grid times into one call, and its export was refused ("t [s]:
+        expected at most 200000 rows").
         """
         ends = a + np.asarray(lengths, dtype=np.int64)
         times = self.times(np.append(a, ends))
@@ -150,7 +153,8 @@ class _Motion:
         value = B[5] / 120.0
         for i in range(4, -1, -1):
             value = B[i] / math.factorial(i) + value * s
-        worst = np.max(np.abs(value - self.p(t)), axis=1)
+        motion = np.concatenate([self.p(t[i : i + MAX_SAMPLES]) for i in range(0, t.shape[0], MAX_SAMPLES)])
+        worst = np.max(np.abs(value - motion), axis=1)
         out = np.zeros(ends.shape[0])
         np.maximum.at(out, owner, worst)
         return out
