@@ -173,6 +173,19 @@ def fmt_vector(v) -> str:
     return "[" + ", ".join(fmt(x) for x in np.ravel(v)) + "]"
 
 
+#: What :func:`show` calls the entries of an array of a dtype kind that is not a real number.
+_ENTRY_KINDS = {
+    "b": "booleans",
+    "c": "complex numbers",
+    "U": "texts",
+    "S": "bytes",
+    "O": "Python objects",
+    "V": "records",
+    "M": "dates",
+    "m": "time spans",
+}
+
+
 def show(value) -> str:
     """Describe ``value`` briefly for an error message (never its whole content)."""
     if isinstance(value, str):
@@ -190,7 +203,9 @@ def show(value) -> str:
         return "a table"
     if isinstance(value, np.ndarray):
         kind = "an array" if type(value) is np.ndarray else f"a {type(value).__name__}"
-        return f"{kind} of shape {value.shape}"
+        entries = _ENTRY_KINDS.get(value.dtype.kind, f"{value.dtype.name} entries")
+        of = "" if value.dtype.kind in "fiu" else f" of {entries}"
+        return f"{kind}{of} of shape {value.shape}"
     return f"a {type(value).__name__}"
 
 
@@ -459,9 +474,9 @@ def as_matrix(
     """
     if cap is not None and isinstance(value, np.ndarray) and value.ndim and value.shape[0] > cap:
         raise InvalidInput(f"{name}: expected at most {cap} rows, got {show(value)}")
-    arr = _as_float(value, name, str(shape))
+    want = "(" + ", ".join("N" if s == -1 else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
+    arr = _as_float(value, name, want)
     if arr.ndim != len(shape) or any(s not in (-1, a) for s, a in zip(shape, arr.shape, strict=True)):
-        want = "(" + ", ".join("N" if s == -1 else str(s) for s in shape) + ")"
         raise InvalidInput(f"{name} must have shape {want}, got shape {arr.shape}")
     if cap is not None and arr.ndim and arr.shape[0] > cap:
         raise InvalidInput(f"{name}: expected at most {cap} rows, got {show(arr)}")

@@ -404,3 +404,52 @@ def test_the_closed_forms_take_a_0d_redundancy_parameter(armar):
         assert len(plain)
         for other in (np.asarray(t), np.asarray(t).astype(">f8")):
             np.testing.assert_array_equal(solver.solve(pose, other), plain)
+
+
+# -- entries that are not real numbers: the message says what they are ------------------------------
+NOT_REAL = {
+    "booleans": lambda v: np.asarray(v != 0),
+    "complex numbers": lambda v: v.astype(complex),
+    "texts": lambda v: v.astype(str),
+    "Python objects": lambda v: np.array([*np.ravel(v)[:-1], None] if v.size else [None], dtype=object),
+}
+
+
+@settings(max_examples=150, deadline=None)
+@given(value=_arrays, kind=st.sampled_from(sorted(NOT_REAL)), check=st.sampled_from(sorted(CHECKS)))
+def test_entries_that_are_not_real_numbers_are_named(value, kind, check):
+    """Booleans, complex numbers, texts or a None among objects: refused, the message naming them.
+
+    Held out: such an array of the right shape was refused as "expected a numeric array of
+    shape (N, 3), got an array of shape (2, 3)", naming nothing that was wrong, and a shape
+    of any length was printed as -1 ("(-1, 3)").
+    """
+    bad = NOT_REAL[kind](value)
+    with pytest.raises(pl.InvalidInput) as err:
+        CHECKS[check](bad)
+    message = str(err.value)
+    shape = np.ravel(bad).shape if check == "as_times" else bad.shape  # (as_times gets it raveled)
+    assert f"of {kind} of shape {shape}" in message, message
+    assert "-1" not in message.replace("-1e", ""), message
+
+
+def test_entry_points_name_entries_that_are_not_real_numbers(armar, tmp_path):
+    """ArmarIK.solve with a complex pose, Trajectory with boolean samples, a file with a text key."""
+    arm, ik = armar
+    T = arm.fk(0.5 * (arm.lower + arm.upper))
+    with pytest.raises(pl.InvalidInput, match=r"^T: .*got an array of complex numbers of shape \(4, 4\)$"):
+        ik.solve(T.astype(complex), 0.1)
+    t = np.linspace(0.0, 1.0, 11)
+    with pytest.raises(
+        pl.InvalidInput, match=r"^q: expected a numeric array of shape \(11, N\), got an array of booleans"
+    ):
+        pl.Trajectory(t, np.zeros((11, 7), dtype=bool))
+    path = tmp_path / "texts.npz"
+    pl.Trajectory(t, np.zeros((11, 7))).save(path)
+    arrays = dict(np.load(path))
+    arrays["qd"] = arrays["qd"].astype(str)
+    np.savez(path, **arrays)
+    with pytest.raises(pl.InvalidInput) as err:
+        pl.Trajectory.load(path)
+    assert str(path) in str(err.value) and "qd: " in str(err.value), str(err.value)
+    assert "got an array of texts of shape (11, 7)" in str(err.value), str(err.value)
