@@ -15,7 +15,7 @@ import zlib
 
 import numpy as np
 
-from planner._atomic import atomic_path
+from planner._atomic import _signals_held, atomic_path
 from planner._checks import (
     MAX_DERIVATIVE,
     MAX_ELEMENTS,
@@ -308,7 +308,12 @@ class Trajectory:
             arrays.update({f"cubic_{k}": v for k, v in _cubic_arrays(self.cubic).items()})
         if self.joint_names is not None:
             arrays["joint_names"] = np.array(self.joint_names, dtype=str)
-        with atomic_path(path, suffix=".npz") as tmp:
+        # The stop signals are held back while zipfile writes: one that lands in the close of
+        # a member (its header) left the archive "writing" for good, so that np.savez's own
+        # close raised ValueError in place of the KeyboardInterrupt, and the garbage
+        # collector printed that ValueError again (a traceback on the terminal). Held, the
+        # signal is delivered once the archive is complete; atomic_path then removes it.
+        with atomic_path(path, suffix=".npz") as tmp, _signals_held():
             np.savez(tmp, info=np.array(info), **arrays)
 
     def _save_csv(self, path: str, info: str) -> None:

@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
+import gc
 import os
+import signal
+import sys
+import tempfile
+import zipfile
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import planner as pl
 
@@ -288,3 +295,65 @@ def test_deeply_nested_info_in_a_csv_is_invalid_input(tmp_path):
     deep.write_text("# info: " + "[" * 100_000 + "]" * 100_000 + "\n" + "\n".join(lines[1:]) + "\n")
     with pytest.raises(pl.InvalidInput, match=f"{deep} is not a planner trajectory"):
         pl.Trajectory.load(deep)
+
+
+_ZIP_STEPS = {  # where in zipfile's writing of an NPZ member a Ctrl-C lands
+    "member open": (zipfile.ZipFile, "open"),
+    "member write": (zipfile._ZipWriteFile, "write"),
+    "member close": (zipfile._ZipWriteFile, "close"),
+}
+
+
+@settings(max_examples=30, deadline=None)
+@given(step=st.sampled_from(sorted(_ZIP_STEPS)), nth=st.integers(1, 12))
+def test_ctrl_c_while_an_npz_is_written_is_a_clean_keyboard_interrupt(step, nth):
+    """SIGINT at the ``nth`` call of a step of zipfile's writing: KeyboardInterrupt, the old file intact.
+
+    The truth: the file saved before, byte for byte, and no other file in the folder; no
+    exception left to the garbage collector; the next save loads back equal. Held out: a
+    SIGINT inside a member's close (the ``planner run`` signal stress, 1 of 20 runs) raised
+    ValueError ("Can't close the ZIP file while there is an open writing handle") instead of
+    the KeyboardInterrupt, and the collector printed it again on the terminal.
+    """
+    owner, name = _ZIP_STEPS[step]
+    original = getattr(owner, name)
+    calls = []
+
+    def interrupted(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == nth:
+            signal.raise_signal(signal.SIGINT)  # the handler's KeyboardInterrupt comes right after
+        return original(self, *args, **kwargs)
+
+    traj = _sine_traj()
+    with tempfile.TemporaryDirectory() as folder:
+        path = os.path.join(folder, "traj.npz")
+        traj.save(path)
+        with open(path, "rb") as fh:
+            before = fh.read()
+        unraisable = []
+        hook, sys.unraisablehook = sys.unraisablehook, unraisable.append
+        try:
+            setattr(owner, name, interrupted)
+            try:
+                traj.save(path)
+            except KeyboardInterrupt:
+                interrupted_by = "KeyboardInterrupt"
+            else:
+                interrupted_by = None
+            finally:
+                setattr(owner, name, original)
+            gc.collect()
+        finally:
+            sys.unraisablehook = hook
+        assert unraisable == []
+        if len(calls) < nth:  # fewer calls than nth: no signal, an ordinary save
+            assert interrupted_by is None
+        else:
+            assert interrupted_by == "KeyboardInterrupt"
+            with open(path, "rb") as fh:
+                assert fh.read() == before
+        assert os.listdir(folder) == ["traj.npz"]
+        traj.save(path)
+        back = pl.Trajectory.load(path)
+        assert np.array_equal(back.q, traj.q) and np.array_equal(back.t, traj.t)
