@@ -69,6 +69,7 @@ import time
 import numpy as np
 
 import planner as pl
+from planner.errors import PlannerError
 from planner.metrics import squared_jerk
 from planner.trajopt import Via, min_jerk
 
@@ -740,10 +741,15 @@ def bench_via_seeds(repeat: int, knots: int, seeds: int, only: str) -> tuple[lis
             if only not in label or before != "newton":
                 continue
             cpu, info = _cpu_median(arm, kwargs, repeat)
-            with _whole_nlp("newton"):
-                cpu_ipopt, info_ipopt = _cpu_median(arm, kwargs, repeat)
+            try:
+                with _whole_nlp("newton"):
+                    cpu_ipopt, info_ipopt = _cpu_median(arm, kwargs, repeat)
+            except PlannerError as error:  # IPOPT on the whole NLP fails: no reference for this seed
+                cpu_ipopt, info_ipopt = float("nan"), {"failed": str(error).split(";")[0]}
+            print(f"seed {seed}: {label}: {1e3 * cpu:.1f}, IPOPT {1e3 * cpu_ipopt:.1f} ms", file=sys.stderr)
             per_case.setdefault(label, []).append((seed, cpu, info, cpu_ipopt, info_ipopt))
             kkt = info.get("kkt_residual")
+            failed = info_ipopt.get("failed")
             detail.append(
                 (
                     label,
@@ -751,10 +757,10 @@ def bench_via_seeds(repeat: int, knots: int, seeds: int, only: str) -> tuple[lis
                     f"{info['solver']}, {info.get('iterations')} it."
                     + ("" if kkt is None else f", KKT {kkt:.1e}"),
                     f"{1e3 * cpu:.1f}",
-                    f"{1e3 * cpu_ipopt:.1f}",
-                    f"{info_ipopt.get('iterations')} it., {info_ipopt.get('via_solves', 1)} solves",
+                    "—" if failed else f"{1e3 * cpu_ipopt:.1f}",
+                    failed or f"{info_ipopt.get('iterations')} it., {info_ipopt.get('via_solves', 1)} solves",
                     f"{info['cost']:.9g}",
-                    f"{(info['cost'] - info_ipopt['cost']) / info_ipopt['cost']:+.1e}",
+                    "—" if failed else f"{(info['cost'] - info_ipopt['cost']) / info_ipopt['cost']:+.1e}",
                 )
             )
     rows = []
@@ -774,7 +780,7 @@ def bench_via_seeds(repeat: int, knots: int, seeds: int, only: str) -> tuple[lis
                 label,
                 f"{len(newton)} / {len(runs)}",
                 f"{1e3 * _median(newton):.1f}" if newton else "—",
-                f"{1e3 * _median([r[3] for r in runs]):.1f}",
+                f"{1e3 * _median([r[3] for r in runs if r[3] == r[3]]):.1f}",  # IPOPT's failures (NaN) out
                 f"Newton ≤ 100 ms on {met} of {len(runs)} seeds{overhead}",
             )
         )
