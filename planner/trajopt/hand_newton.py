@@ -1189,34 +1189,48 @@ def _qp_step(
 
     The QP: minimize ½ dᵀ H d + ∇fᵀ d (H the ``factor``'s metric, H_time = (H_cs, H_ss) its
     free-time blocks) subject to the via rows' linearization A d + A_s d_s = −g and the
-    joint-limit bounds lo ≤ b(C + d) ≤ hi (linear in C: exact), by a primal active-set
-    method from d = 0 and the bounds C is on: each iteration solves the equality QP of the
-    working set (the via rows and the active bounds) with :class:`_Kkt`; a move toward it
-    that would cross an inactive bound stops at the first crossing (:meth:`_Bounds.blocking`)
-    and the bound joins the set; at the equality QP's solution the bound whose multiplier
-    has the most wrong sign (:func:`_wrong_sign`) leaves it; else it is the QP's solution, its
-    working set left in ``pb.bounds.active``. λ: the via rows' multipliers, then the active
-    bounds'. None after :data:`_QP_ITER` iterations; LinAlgError where the rows are dependent.
-    The step, of a convex QP from the feasible d = 0 (the rows held by the line search), is a
-    descent direction: ∇fᵀd ≤ −½ dᵀHd.
+    joint-limit bounds lo ≤ b(C + d) ≤ hi (linear in C: exact), by the dual active-set method
+    of Goldfarb and Idnani (Math. Programming 27, 1983): from the minimizer of the equality QP
+    of a working set whose bound multipliers have the right sign (the bounds C is on, else
+    none), the most violated bound enters; along the step that raises its multiplier t,
+
+        H z + Aᵀr = −a,   A z = 0   (a: its row, signed as an upper bound; A the working set),
+
+    d + t z and λ + t r stay a minimizer of the working set, until the bound holds (it joins
+    the set) or a working bound's multiplier reaches 0 (it leaves, and the same bound goes on
+    entering). Every such step raises the QP's dual, so no working set repeats; the run ends
+    where no bound is violated by more than :data:`_BEYOND`, and the returned step is the
+    working set's equality QP solved again with :class:`_Kkt` (its rows and multipliers from
+    one solve, as the line search needs them). A strictly convex QP has one minimizer: the
+    primal active-set method this replaces (from d = 0, each bound the step would cross added
+    at its crossing) reached the same one, through 50–120 working sets in the long first steps
+    of the benchmark's hand-position cases, where this takes a few more than the bounds that
+    bind (:func:`_qp_step`'s test: against daqp on the dense QP). A violated bound that the
+    working bounds of its joint determine (:meth:`_Bounds.determined`: its row would make the
+    system singular) is left to the line search's :meth:`_Bounds.activate_beyond`.
+    λ: the via rows' multipliers, then the working bounds' (the set left in ``pb.bounds.active``).
+    None after :data:`_QP_ITER` changes of the set or where no step restores a bound
+    (infeasible rows); LinAlgError where the rows are dependent. The step, of a convex QP with
+    d = 0 feasible (the rows held by the line search), is a descent direction: ∇fᵀd ≤ −½ dᵀHd.
     """
     spline, bounds, n = pb.spline, pb.bounds, pb.n
     A_via, g_via = np.vstack([r.A for r in via_rows]), np.concatenate([r.g for r in via_rows])
     H_cs, H_ss = H_time
-    m_s = A_s.shape[1]
+    m_s, m_via = A_s.shape[1], A_via.shape[0]
     if bounds is None:
         kkt = _Kkt(factor, A_via, A_s, H_cs, H_ss)
         return (*kkt.step(grad, np.zeros(m_s), g_via), kkt)
-    zero = np.zeros(n)
-    D = np.zeros_like(C)  # the active-set iterate's step in the control points
+    zero_s = np.zeros(m_s)
     # H⁻¹ of the via rows and the time blocks, and of each bound's row (by (point, joint)):
     # the working set changes by one bound at a time, the factor not at all
     solved = cho_solve_banded((factor, True), np.column_stack([A_via.T, H_cs]), check_finite=False)
-    X_via, X_s = solved[:, : A_via.shape[0]], solved[:, A_via.shape[0] :]
+    X_via, X_s = solved[:, :m_via], solved[:, m_via:]
     X_bound: dict[tuple[int, int], np.ndarray] = {}
     V = bounds.values(C)  # the points at C, fixed within the QP (as H⁻¹∇f)
     y_grad = cho_solve_banded((factor, True), grad, check_finite=False)
-    for _ in range(_QP_ITER):
+
+    def system() -> _Kkt:
+        """Return the KKT system of the via rows and the working bounds."""
         missing = [(p, j) for p, j, _ in bounds.active if (p, j) not in X_bound]
         if missing:
             rows = np.vstack([bounds.jacobian(p, j, n)[0] for p, j in missing])
@@ -1227,20 +1241,61 @@ def _qp_step(
         A = np.vstack([A_via, *(bounds.jacobian(p, j, n)[0] for p, j, _ in bounds.active)])
         A_all_s = np.vstack([A_s, np.zeros((len(bounds.active), m_s))])
         X = np.column_stack([X_via, *(X_bound[p, j] for p, j, _ in bounds.active)])
-        kkt = _Kkt(factor, A, A_all_s, H_cs, H_ss, solved=(X, X_s))
-        d_c, d_s, lam = kkt.step(grad, np.zeros(m_s), np.r_[g_via, bounds.residuals(V)], y=y_grad)
-        target = spline.control_points(d_c.reshape(spline.P, n), zero, zero)
-        alpha, blocking = bounds.blocking(C + D, target - D)
-        if blocking is not None:
-            D = D + alpha * (target - D)
-            bounds.active.append(blocking)
-            continue
-        D = target
-        wrong = _wrong_sign(pb, lam, grad)
-        if wrong is not None:
-            del bounds.active[wrong]
-            continue
-        return d_c, d_s, lam, kkt
+        return _Kkt(factor, A, A_all_s, H_cs, H_ss, solved=(X, X_s))
+
+    def minimizer() -> tuple:
+        """Return the working set's equality QP solved: (KKT system, d_c, d_s, λ)."""
+        kkt = system()
+        return (kkt, *kkt.step(grad, zero_s, np.r_[g_via, bounds.residuals(V)], y=y_grad))
+
+    kkt, d_c, d_s, lam = minimizer()
+    if _wrong_sign(pb, lam, grad) is not None:  # not a dual feasible start: the via rows alone
+        bounds.active = []
+        kkt, d_c, d_s, lam = minimizer()
+    entering: tuple[int, int, int] | None = None  # the bound entering
+    for _ in range(_QP_ITER):
+        D = spline.control_points(d_c.reshape(spline.P, n), np.zeros(n), np.zeros(n))
+        W = V + bounds.values(D)
+        if entering is None:  # the most violated bound (not one the working set determines)
+            excess = np.where(bounds.unheld(), np.maximum(W - bounds.hi, bounds.lo - W), -np.inf)
+            while True:
+                p, j = (int(i) for i in np.unravel_index(int(np.argmax(excess)), excess.shape))
+                if excess[p, j] <= _BEYOND:
+                    return d_c, d_s, lam, kkt
+                if not bounds.determined(p, j):
+                    break
+                excess[p, j] = -np.inf
+            entering = (p, j, 1 if W[p, j] > bounds.hi[p, j] else -1)
+        p, j, side = entering
+        violation = side * (W[p, j] - (bounds.hi[p, j] if side > 0 else bounds.lo[p, j]))
+        row = side * bounds.jacobian(p, j, n)[0][0]
+        if (p, j) not in X_bound:
+            X_bound[p, j] = cho_solve_banded(
+                (factor, True), bounds.jacobian(p, j, n)[0][0], check_finite=False
+            )
+        z_c, z_s, r = kkt.step(row, zero_s, np.zeros(lam.size), y=side * X_bound[p, j])
+        slope = float(row @ z_c)  # < 0: the entering bound's violation falls along z
+        # the working bounds' multipliers (side × λ ≥ 0) along t: the first to reach 0 leaves
+        signs = np.array([sd for _, _, sd in bounds.active])
+        u, du = signs * lam[m_via:], signs * r[m_via:]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratios = np.where(du < 0.0, np.maximum(u, 0.0) / -du, np.inf)
+        leaving = int(np.argmin(ratios)) if ratios.size else -1
+        t_dual = float(ratios[leaving]) if ratios.size else np.inf
+        # a bound dependent on the working set does not move along z: no primal step
+        t_primal = violation / -slope if slope < -1e-12 * float(row @ (side * X_bound[p, j])) else np.inf
+        t = min(t_dual, t_primal)
+        if not np.isfinite(t):  # no multiplier restores the bound: the rows and bounds conflict
+            return None
+        d_c, d_s, lam = d_c + t * z_c, d_s + t * z_s, lam + t * r
+        if t_primal <= t_dual:  # the bound holds: it joins the set
+            bounds.active.append(entering)
+            entering = None
+            kkt, d_c, d_s, lam = minimizer()
+        else:  # a working bound's multiplier reached 0: it leaves; the same bound goes on entering
+            del bounds.active[leaving]
+            lam = np.delete(lam, m_via + leaving)
+            kkt = system()
     return None
 
 
