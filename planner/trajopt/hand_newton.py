@@ -51,9 +51,9 @@ knots and, with its Bézier rows, the inner Bézier points P1, P2 of every inter
 (linear in the control points: (4c_{k+1} + 2c_{k+2}) / 6, (2c_{k+1} + 4c_{k+2}) / 6), so
 within them the cubic is within the limits. The active ones are equality rows beside the via
 rows (a few rows each in the Schur complement): each step solves the QP of its model over
-the bounds (:func:`_qp_step`: a primal active set, every bound the step would cross added at
-its crossing, one whose multiplier has the wrong sign — λ of an upper bound ≥ 0, of a lower
-one ≤ 0 with ∇f + Aᵀλ = 0 — released), at given and at free times. An answer is a KKT point
+the bounds (:func:`_qp_step`: Goldfarb and Idnani's dual active set, the most violated bound
+entering, one whose multiplier would take the wrong sign — λ of an upper bound ≥ 0, of a
+lower one ≤ 0 with ∇f + Aᵀλ = 0 — leaving), at given and at free times. An answer is a KKT point
 of the whole NLP with those bounds: every bound held, the active ones' multipliers of the
 right sign, stationarity to :data:`KKT_TOL` with their rows in it. The hand cost is not
 convex: the run may end at another local optimum than IPOPT's. From the joint-cost optimum it
@@ -128,8 +128,6 @@ _QP_ITER = 1000
 #: [rad] How far beyond its bound an inactive Bézier point may be carried by rounding before
 #: it joins the active set (the answer is held to its bounds to :data:`ROW_TOL`).
 _BEYOND = 1e-13
-#: A point whose change along a step is below this fraction of the step is not moving (rounding).
-_MOVES = 1e-9
 _PROJECTED = 1e-12
 
 
@@ -576,7 +574,7 @@ class _Bounds:
         Tested as ‖c_p − VᵀV c_p‖ ≤ 10⁻¹⁰ ‖c_p‖ on the held rows' support, V an orthonormal
         basis of their row space (the coefficients are fractions of 6, so a combination is
         exact to rounding and any other point is ≥ ~0.1 away). Asked only of a point about to
-        join the set (:meth:`blocking`, :meth:`activate_beyond`): a step's QP changes the set
+        join the set (:func:`_qp_step`, :meth:`activate_beyond`): a step's QP changes the set
         by one bound at a time, and a mask of every determined point, rebuilt at each change,
         took 76 of 534 ms CPU on the benchmark's given-time seed 4 (785 rebuilds).
         """
@@ -629,28 +627,6 @@ class _Bounds:
             if abs(V[p, j] - (self.hi[p, j] if side > 0 else self.lo[p, j])) <= _ON
         ]
         self.activate_beyond(C)
-
-    def blocking(self, C: np.ndarray, D: np.ndarray) -> tuple[float, tuple[int, int, int] | None]:
-        """Return (α, bound): the first crossing α ∈ (0, 1) of an inactive bound along C + αD, or (1, None).
-
-        D (N + 3, n): the step in the control points (0 on the fixed ones); the points are
-        linear in C, so b(C + αD) = b(C) + α b(D).
-        """
-        V, dV, mask = self.values(C), self.values(D), self.unheld()
-        # a change below this is rounding (a point the active ones fix)
-        moves = _MOVES * float(np.max(np.abs(D), initial=0.0))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            up = np.where(mask & (dV > moves), np.maximum(self.hi - V, 0.0) / dV, np.inf)
-            down = np.where(mask & (dV < -moves), np.minimum(self.lo - V, 0.0) / dV, np.inf)
-        while True:
-            best: tuple[float, tuple[int, int, int] | None] = 1.0, None
-            for side, ratio in ((1, up), (-1, down)):
-                index = np.unravel_index(int(np.argmin(ratio)), ratio.shape)
-                if ratio[index] < best[0]:
-                    best = max(float(ratio[index]), 0.0), (int(index[0]), int(index[1]), side)
-            if best[1] is None or not self.determined(*best[1][:2]):
-                return best
-            up[best[1][:2]] = down[best[1][:2]] = np.inf  # determined: it moves with the held ones
 
 
 class _Problem:
@@ -880,9 +856,9 @@ def newton(
     bounds : (array (3N + 1, n), array (3N + 1, n)), optional
         The whole NLP's bounds lo ≤ b ≤ hi [rad] on the Bézier points b of the motion
         (:class:`_Bounds`: per interval its knot, P1, P2; then the last knot), held as an
-        active set: a bound that a step would cross is added as an equality row (the step
-        cut at the first crossing), one whose multiplier has the wrong sign at a stationary
-        point of the current set dropped. The start must be within them.
+        active set: each step's QP holds its working bounds as equality rows
+        (:func:`_qp_step`), and at a stationary point of the run's set a bound whose
+        multiplier has the wrong sign is dropped. The start must be within them.
 
     Returns
     -------
