@@ -259,3 +259,18 @@ def test_out_and_back_on_a_line_stops_at_the_cusp(K):
     _within_limits(timed, v_max, a_max)
     i = np.argmax(timed.q @ d)
     assert np.linalg.norm(timed.qd[i]) < 0.05 * np.linalg.norm(v_max)
+
+
+def test_long_random_walk_is_near_the_fine_grid_optimum():
+    """300 waypoints of a 7-joint random walk (steps N(0, 0.01) rad): the path turns at every knot.
+
+    Held out: the grid refinement cut segments of 9e-8 of the path down to 2e-11, where TOPP-RA's s̈
+    is the rounding of ṡ² over the segment, its overshoot grew with every cut (1.07, 1.9, 6.3, 25)
+    and the last, worst grid was dilated: 1,048 s against 42 s. Now within 1 % of toppra on a
+    uniform 20,000-point grid (67 per knot interval), and within the limits.
+    """
+    W = np.cumsum(np.random.default_rng(0).normal(scale=0.01, size=(300, 7)), axis=0)
+    v_max, a_max = np.ones(7), np.full(7, 2.0)
+    timed = retime(W, v_max=v_max, a_max=a_max, dt=0.01)
+    _within_limits(timed, v_max, a_max)
+    assert timed.duration <= 1.01 * _fine_toppra_duration(W, v_max, a_max)

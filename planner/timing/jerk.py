@@ -447,12 +447,12 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
     a_topp = a_max * _ALPHA
     cap_class, acceleration_class = _constraint_classes()
     constraints = [_constraints(tuple(v_topp), tuple(a_topp))[1]]  # acceleration; the velocity's in the cap
-    last: list[np.ndarray] = []  # the speed cap of the last grid solved
+    caps: dict[int, np.ndarray] = {}  # the speed cap of each grid solved, by id (the grids are kept)
 
     def speed_cap(grid):
         x = _speed_limit_curve(spline, grid, v_topp, a_topp, j_max, dt)
-        last[:] = [_spread(grid, x, _SPREAD * window * np.sqrt(x))]
-        return [cap_class(v_topp, last[0])]
+        caps[id(grid)] = _spread(grid, x, _SPREAD * window * np.sqrt(x))
+        return [cap_class(v_topp, caps[id(grid)])]
 
     grid, sd, overshoot, solves = _solve(spline, path.grid, constraints, v_topp, a_topp, extra=speed_cap)
     alpha = np.ones(len(grid))  # the repairs' local acceleration factors (of a_topp)
@@ -463,7 +463,7 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
         overshoot, _ = _segment_errors(spline, grid, sd, v_topp, a_topp)
         return sd / max(1.0, float(np.max(overshoot)) * (1.0 + 1e-4))
 
-    cap = last[0]  # the speed cap the timing was solved under
+    cap = caps[id(grid)]  # the speed cap the timing was solved under (of the grid _solve chose)
     sd = sd / max(1.0, float(np.max(overshoot)) * (1.0 + 1e-4))  # its overshoot between gridpoints
     dilation = 1.0
     for rounds in range(1, _CAP_ROUNDS + _DILATIONS + 2):

@@ -89,6 +89,7 @@ _JUMP_GAP = 1e-3  # of the piece before a knot where q'' jumps: a second gridpoi
 _WAYPOINT_TOL = 1e-9  # rad: waypoints this close outside a limit are put onto it
 _POSITION_TOL = 1e-12  # rad: the returned samples' tolerance on the position limits
 _MIN_SPACING = 1e-9  # of the path length: the closest consecutive spline knots
+_MIN_REFINED = 1e-6  # of the path length: a refinement puts no gridpoint closer to another
 
 
 def _waypoints(path) -> np.ndarray:
@@ -462,7 +463,8 @@ def _refine(grid: np.ndarray, ratios: np.ndarray, change: np.ndarray, knots: np.
     ⌈4 (r_i − 1) / _REFINE_TOL⌉ equal pieces and receives the spline knots inside it (the
     third derivative jumps there), one whose constraint terms change too much
     (c_i > _CHANGE) is cut into ⌈4 c_i / _CHANGE⌉, at most 16 (both errors shrink with the
-    segment length); its neighbours are bisected (the solved ṡ there changes too).
+    segment length); its neighbours are bisected (the solved ṡ there changes too). No point
+    is put within _MIN_REFINED of a gridpoint or of another new one.
     """
     over = ratios > 1.0 + _REFINE_TOL / 2
     need = np.maximum(
@@ -475,7 +477,15 @@ def _refine(grid: np.ndarray, ratios: np.ndarray, change: np.ndarray, knots: np.
     near = near[(near >= 0) & (near < len(ratios))]
     cuts = [grid[i] + (grid[i + 1] - grid[i]) * np.arange(1, pieces[i]) / pieces[i] for i in bad]
     inside = over[np.clip(np.searchsorted(grid, knots, side="right") - 1, 0, len(ratios) - 1)]
-    return _merge(grid, (grid[near] + grid[near + 1]) / 2, knots[inside], *cuts)
+    new = np.unique(np.concatenate([(grid[near] + grid[near + 1]) / 2, knots[inside], *cuts]))
+    # a point closer than _MIN_REFINED to a gridpoint makes a segment on whose left end TOPP-RA's
+    # s̈ = Δṡ² / (2Δs) is free (constraints hold at gridpoints only), up to the rounding of ṡ²
+    # over its length: refining it made the overshoot grow (held out: 300 random-walk
+    # waypoints, r 1.07 on a segment of 9e-8, then 1.9, 6.3, 25 on cuts of it)
+    i = np.clip(np.searchsorted(grid, new), 1, len(grid) - 1)
+    new = new[np.minimum(new - grid[i - 1], grid[i] - new) > _MIN_REFINED]
+    new = new[np.concatenate([[True], np.diff(new) > _MIN_REFINED])] if new.size else new
+    return _merge(grid, new)
 
 
 @functools.lru_cache(maxsize=32)
@@ -552,20 +562,35 @@ def _solve(
     """Solve TOPP-RA on ``grid``, refined where the solution is off (module docstring).
 
     ``extra(grid)``, when given, returns further toppra constraints for a grid (re-built
-    on every refined grid); at most ``refinements`` refined grids. Returns the last grid
-    (M,), its ṡ (M,) [1/s], the segments' predicted overshoot r_i (M − 1,)
-    (:func:`_segment_errors`) and the number of solves.
+    on every refined grid); at most ``refinements`` refined grids. Returns the grid (M,)
+    whose timing, dilated by its predicted overshoot, is the shortest of those solved (a
+    refinement can make it worse: segments of 10⁻¹⁰ of the path make TOPP-RA's s̈ the
+    rounding of ṡ² over their length), its ṡ (M,) [1/s], the segments' predicted
+    overshoot r_i (M − 1,) (:func:`_segment_errors`) and the number of solves.
     """
-    solves = 0
+    solves, best_time = 0, np.inf
+    best: tuple[np.ndarray, np.ndarray, np.ndarray] = (grid, np.zeros(0), np.zeros(0))
     while True:
         solves += 1
         sd = _solve_once(spline, grid, constraints + ([] if extra is None else extra(grid)))
         ratios, change = _segment_errors(spline, grid, sd, v_max, a_max)
+        dilated = _duration(grid, sd) * max(1.0, float(np.max(ratios)))
+        if solves == 1 or dilated < best_time:
+            best, best_time = (grid, sd, ratios), dilated
         # the first grid's overshoot is dilated away when small, a refined grid's only when tiny
         refine = np.max(ratios) > (_RESOLVE if solves == 1 else 1.0 + _REFINE_TOL) or np.max(change) > _CHANGE
         if not refine or solves > refinements:
-            return grid, sd, ratios, solves
+            return (*best, solves)
         grid = _refine(grid, ratios, change, spline.cspl.x[1:-1])
+
+
+def _duration(grid: np.ndarray, sd: np.ndarray) -> float:
+    """Return the duration [s] of the constant-path-acceleration timing through (s_i, ṡ_i).
+
+    T = Σ_i 2Δs_i / (ṡ_i + ṡ_{i+1}).
+    """
+    with np.errstate(over="ignore", divide="ignore"):
+        return float(np.sum(2.0 * np.diff(grid) / (sd[:-1] + sd[1:])))
 
 
 def _position_excess(q: np.ndarray, limits) -> float | None:
