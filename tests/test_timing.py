@@ -274,3 +274,26 @@ def test_long_random_walk_is_near_the_fine_grid_optimum():
     timed = retime(W, v_max=v_max, a_max=a_max, dt=0.01)
     _within_limits(timed, v_max, a_max)
     assert timed.duration <= 1.01 * _fine_toppra_duration(W, v_max, a_max)
+
+
+@pytest.mark.parametrize("offset", [1e-8, 1e-7, 1e-6])
+def test_near_duplicate_waypoints_take_the_time_of_the_path_without_them(offset):
+    """15 waypoints, each followed by a near-duplicate ``offset`` rad away in a random direction.
+
+    Held out: the spline through pairs 10⁻⁷ rad apart (5·10⁻⁹ of the path length) has q'' that
+    is rounding noise on the piece between them, and the timing took 181 s (10⁻⁸: 295 s) against
+    23.6 s for the path without the near-duplicates. Now within 1 % of that, within the limits,
+    and every waypoint within 10⁻⁶ of the path length of a sample's path.
+    """
+    rng = np.random.default_rng(5)
+    W0 = rng.uniform(-1.0, 1.0, (15, 5))
+    W = np.repeat(W0, 2, axis=0)
+    W[1::2] += offset * rng.normal(size=W0.shape)
+    v_max, a_max = np.ones(5), np.full(5, 3.0)
+    timed = retime(W, v_max=v_max, a_max=a_max, dt=0.002)
+    _within_limits(timed, v_max, a_max)
+    assert timed.duration <= 1.01 * retime(W0, v_max=v_max, a_max=a_max, dt=0.002).duration
+    length = np.sum(np.linalg.norm(np.diff(W, axis=0), axis=1))
+    step = np.max(np.linalg.norm(np.diff(timed.q, axis=0), axis=1))
+    for w in W:
+        assert np.min(np.linalg.norm(timed.q - w, axis=1)) <= step + 1e-6 * length

@@ -88,7 +88,7 @@ _PER_KNOT = 4
 _JUMP_GAP = 1e-3  # of the piece before a knot where q'' jumps: a second gridpoint there
 _WAYPOINT_TOL = 1e-9  # rad: waypoints this close outside a limit are put onto it
 _POSITION_TOL = 1e-12  # rad: the returned samples' tolerance on the position limits
-_MIN_SPACING = 1e-9  # of the path length: the closest consecutive spline knots
+_MIN_SPACING = 1e-6  # of the path length: the closest consecutive spline knots (_chord_knots)
 _MIN_REFINED = 1e-6  # of the path length: a refinement puts no gridpoint closer to another
 
 
@@ -115,8 +115,13 @@ def _chord_knots(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     A waypoint that follows the last kept one by less than _MIN_SPACING of the path length
     (a repeat, the rounding-level steps of a motion coming to rest) is dropped, the last
     waypoint kept in place of the one before it: spline knots that close make its q''
-    the rounding error of the waypoints over the square of their spacing, and TOPP-RA
-    then finds no feasible timing. Raises InvalidInput for a path that does not move
+    the rounding error of the waypoints over the square of their spacing (ε / h², with
+    h = 10⁻⁶ about 10⁻⁴ of the path length per unit s², far below its curvature), and
+    TOPP-RA then finds no feasible timing, or one that the verification dilates many
+    times over. Held out: 15 pairs of waypoints 10⁻⁷ rad apart (5·10⁻⁹ of the path) took
+    181 s, the path without the repeats 23.6 s; q'' on the 3.4·10⁻⁹ piece between a pair
+    was not linear (1394, 826, 1747 at its ends and middle). A dropped waypoint is within
+    10⁻⁶ of the path length of the path. Raises InvalidInput for a path that does not move
     (length ≤ 10⁻¹² rad).
     """
     for _ in range(len(Q)):
@@ -627,8 +632,9 @@ def retime(
     ----------
     path : array (K, n) or Trajectory
         Waypoints [rad] (a Trajectory's ``q``), 2 ≤ K ≤ ``MAX_PATH_POINTS``, within
-        ±``MAX_MAGNITUDE``; a waypoint less than 10⁻⁹ of the path length after the last
-        kept one is dropped (repeats, the rounding-level steps of a motion at rest).
+        ±``MAX_MAGNITUDE``; a waypoint less than 10⁻⁶ of the path length after the last
+        kept one is dropped (repeats, near-repeats, the rounding-level steps of a motion
+        at rest).
     v_max : ``"arm"``, float or array (n,)
         Joint velocity limits [rad/s], in [``MIN_RATE``, ``MAX_RATE``] (:mod:`planner._checks`).
         Default ``"arm"``: the ``arm``'s ``v_max`` (a URDF's joint velocity limits); then an
