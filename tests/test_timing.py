@@ -297,3 +297,18 @@ def test_near_duplicate_waypoints_take_the_time_of_the_path_without_them(offset)
     step = np.max(np.linalg.norm(np.diff(timed.q, axis=0), axis=1))
     for w in W:
         assert np.min(np.linalg.norm(timed.q - w, axis=1)) <= step + 1e-6 * length
+
+
+@pytest.mark.parametrize("length", [1e-4, 1e-5, 1e-6, 1e-7, 1e-9])
+def test_a_tiny_straight_move_is_the_triangle(length):
+    """Two waypoints ``length`` apart along d: the slowest joint's triangle 2 √(L |d_j| / a).
+
+    Held out: from 10⁻⁵ to 10⁻⁷ rad, TOPP-RA in the normalized s ∈ [0, 1] had ṡ² ~ (v / L)²
+    ≥ 10¹⁰ and found "no feasible time parametrization".
+    """
+    d = np.array([0.3, -0.5, 0.2])
+    W = np.array([np.zeros(3), length * d])
+    timed = retime(W, v_max=1.0, a_max=2.0, dt=1e-6)
+    assert timed.duration == pytest.approx(2.0 * np.sqrt(length * 0.5 / 2.0), rel=0.01)
+    _within_limits(timed, np.ones(3), np.full(3, 2.0))
+    np.testing.assert_array_equal(timed.q[-1], W[-1])

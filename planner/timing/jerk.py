@@ -237,9 +237,8 @@ def _constraint_classes():
             dq = np.abs(path(gridpoints, 1))
             with np.errstate(divide="ignore"):
                 x_vel = np.min(np.where(dq > 0.0, (self.v_max / dq) ** 2, np.inf), axis=1)
-            xbound = np.column_stack(
-                [np.zeros(len(gridpoints)), np.minimum(np.minimum(x_vel, self.cap), _BIG)]
-            )
+            cap = self.cap * path.scale**2  # ṡ² of the cap on u̇² = (L ṡ)² (retime._Chord)
+            xbound = np.column_stack([np.zeros(len(gridpoints)), np.minimum(np.minimum(x_vel, cap), _BIG)])
             return None, None, None, None, None, None, xbound
 
     class LocalAcceleration(LinearConstraint):

@@ -89,6 +89,7 @@ _JUMP_GAP = 1e-3  # of the piece before a knot where q'' jumps: a second gridpoi
 _WAYPOINT_TOL = 1e-9  # rad: waypoints this close outside a limit are put onto it
 _POSITION_TOL = 1e-12  # rad: the returned samples' tolerance on the position limits
 _MIN_SPACING = 1e-6  # of the path length: the closest consecutive spline knots (_chord_knots)
+_MIN_CHORD = 1e-8  # rad: the least chord length toppra solves in (_Chord)
 _MIN_REFINED = 1e-6  # of the path length: a refinement puts no gridpoint closer to another
 
 
@@ -291,6 +292,7 @@ class _Path:
         from scipy.interpolate import PPoly
 
         self.ss_waypoints, self._q = ss, Q
+        self.length = float(np.sum(np.linalg.norm(np.diff(Q, axis=0), axis=1)))  # [rad] of the chords
         self.cspl = PPoly(coefficients, ss)
         self._derivatives = (self.cspl, self.cspl.derivative(1), self.cspl.derivative(2))
 
@@ -358,7 +360,8 @@ def _sample(spline, grid: np.ndarray, sd: np.ndarray, dt: float):
         t_grid = np.concatenate([[0.0], np.cumsum(2.0 * ds / (sd[:-1] + sd[1:]))])
     T = t_grid[-1]
     check_samples(T, "retimed path", dt=dt)
-    t = np.linspace(0.0, T, max(int(round(T / dt)), 2) + 1)
+    # T / round(T / dt) may be below dt: never below MIN_DT (a Trajectory's least step)
+    t = np.linspace(0.0, T, max(1, min(max(int(round(T / dt)), 2), int(T / MIN_DT))) + 1)
     i = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(ds) - 1)
     tau = t - t_grid[i]
     s_dot = sd[i] + sdd[i] * tau
@@ -533,17 +536,43 @@ def _geometric_path(Q: np.ndarray, limits) -> _GeometricPath:
     return _GeometricPath(Q, ss, spline, limited, grid)
 
 
+class _Chord:
+    """The path q(s) seen by toppra in its chord length u = L s [rad] (L the chords' length).
+
+    dⁱq/duⁱ = q⁽ⁱ⁾(s) / Lⁱ, so that u̇ = L ṡ is the joint-space speed [rad/s], of the order of
+    the velocity limits whatever the path's length: in s ∈ [0, 1], ṡ² ~ (v / L)² passes
+    toppra's bounds on a short path (held out: two waypoints 10⁻⁵ rad apart, ṡ² ~ 10¹⁰:
+    "no feasible time parametrization"). ``scale`` is L, at least _MIN_CHORD (10⁻⁸ rad:
+    on a shorter u the gridpoints would be closer than toppra resolves); a speed cap on
+    ṡ² is L² times larger on u̇².
+    """
+
+    def __init__(self, spline: _Path):
+        self.spline, self.scale = spline, max(spline.length, _MIN_CHORD)
+        self.dof = spline.dof
+        self.path_interval = np.array([0.0, self.scale])
+
+    def __call__(self, path_positions, order: int = 0) -> np.ndarray:
+        return self.spline(np.asarray(path_positions) / self.scale, order) / self.scale**order
+
+
 def _solve_once(spline, grid: np.ndarray, constraints: list) -> np.ndarray:
     """Return TOPP-RA's rest-to-rest ṡ (M,) on ``grid`` [1/s], ≥ 0.
 
+    TOPP-RA solves in the chord length u = L s (:class:`_Chord`) and u̇ / L is returned.
     InfeasibleProblem when it finds no parametrization or stops the motion on a whole
     segment (ṡ = 0 at both its ends: it would take forever).
     """
     import toppra.algorithm as algo
 
-    instance = algo.TOPPRA(constraints, spline, gridpoints=grid)
+    chord = _Chord(spline)
+    gridpoints = grid * chord.scale
+    gridpoints[-1] = chord.scale
+    instance = algo.TOPPRA(constraints, chord, gridpoints=gridpoints)
     with silenced():
         _, sd, _ = instance.compute_parameterization(0.0, 0.0)
+    if sd is not None:
+        sd = sd / chord.scale
     if sd is None or not np.all(np.isfinite(sd)):
         raise InfeasibleProblem(
             "TOPP-RA found no feasible time parametrization of the path under these limits",
@@ -650,13 +679,13 @@ def retime(
         outside are put onto them), and so do the returned samples, to 10⁻¹² rad: the
         geometric path is limited where the spline would overshoot (module docstring).
     dt : float
-        Sample step [s] in [``MIN_DT``, ``MAX_DT``]; the step used is T / round(T / dt) so
-        the grid is uniform, or dt itself with ``j_max`` (the duration rounded up to whole
-        steps, and two more at the goal: the last three samples are the goal, so that the
-        controller's velocity and acceleration of the last command are 0). T / dt + 1 ≤
-        ``MAX_SAMPLES``: checked before TOPP-RA on the lower bound T ≥ max_j max(V_j /
-        v_max,j, 2 √(V_j / a_max,j)), V_j = Σ_k |ΔQ_k,j| (joint j's travel through the
-        waypoints), and on T itself before sampling.
+        Sample step [s] in [``MIN_DT``, ``MAX_DT``]; the step used is T / round(T / dt)
+        (never below ``MIN_DT``) so the grid is uniform, or dt itself with ``j_max`` (the
+        duration rounded up to whole steps, and two more at the goal: the last three
+        samples are the goal, so that the controller's velocity and acceleration of the
+        last command are 0). T / dt + 1 ≤ ``MAX_SAMPLES``: checked before TOPP-RA on the
+        lower bound T ≥ max_j max(V_j / v_max,j, 2 √(V_j / a_max,j)), V_j = Σ_k |ΔQ_k,j|
+        (joint j's travel through the waypoints), and on T itself before sampling.
     arm : Arm, optional
         Fills the hand positions ``x`` of the result; its limits are the default
         position limits, its ``v_max`` the default velocity limits.
