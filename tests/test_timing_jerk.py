@@ -401,3 +401,21 @@ def test_the_1khz_csv_is_the_stream_and_passes_the_limiter(tmp_path):
     assert np.all(np.abs(a) <= FR3_A * LIMIT) and np.all(np.abs(j) <= FR3_J * LIMIT)
     limited = rate_limited(q, FR3_V, np.full(7, FR3_A), np.full(7, FR3_J), DT)
     assert np.max(np.abs(limited - q)) <= 1e-12 * (1.0 + np.max(np.abs(q)))
+
+
+@pytest.mark.parametrize("seed", [15, 61])
+def test_a_band_far_below_the_acceleration_limit_is_met(seed):
+    """Jerk limits far below the acceleration limits (A / J up to 2.4 s): libfranka's band binds.
+
+    The band a_k ≤ (J / A)(V − v_{k−1}) is then ~0.3 rad/s² on a joint with A = 24 rad/s².
+    Held out (two of 150 random walks, per-joint limits): an excess of 0.1 rad/s² over the band
+    was measured relative to A (1.004), each repair dilated time by its square root, and after
+    30 of them retime raised NotConverged (worst ratio 1.004). Now the stream keeps every limit.
+    """
+    rng = np.random.default_rng(seed)
+    W = np.cumsum(rng.normal(scale=0.05, size=(10, 4)), axis=0)
+    v_max = np.array([0.86, 0.94, 0.67, 4.24])
+    a_max = np.array([2.14, 13.99, 24.2, 17.3])
+    j_max = np.array([346.4, 11.04, 10.08, 22.03])
+    timed = retime(W, v_max=v_max, a_max=a_max, j_max=j_max)
+    check_stream(timed, W, v_max, a_max, j_max)

@@ -125,10 +125,11 @@ def controller_view(q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, n
 def _stream_ratios(q: np.ndarray, dt: float, v_max, a_max, j_max) -> tuple[np.ndarray, ...]:
     """Return per sample (N + 1,) the controller's largest ratios over the joints: |v|/V, |a|/A, |j|/J, band.
 
-    The band entry is 1 + the largest excess of a_k over libfranka's acceleration band
-    (module docstring) relative to A: ≤ 1 within it. Computed joint by joint along time
-    (arrays (n, N + 1)): a (7,) limit broadcast along the short axis of (N + 1, 7) arrays
-    is an order of magnitude slower in NumPy.
+    The band entry is k², k the least time dilation that brings a_k within libfranka's
+    acceleration band a_k ≤ r (V − v_{k−1}), r = J / A, and its mirror (module docstring;
+    :func:`_band_dilation`): ≤ 1 within it (a_k ≤ A is the acceleration ratio's).
+    Computed joint by joint along time (arrays (n, N + 1)): a (7,) limit broadcast along
+    the short axis of (N + 1, 7) arrays is an order of magnitude slower in NumPy.
     """
     qt = np.ascontiguousarray(q.T)
     v_max, a_max, j_max = v_max[:, None], a_max[:, None], j_max[:, None]
@@ -141,16 +142,30 @@ def _stream_ratios(q: np.ndarray, dt: float, v_max, a_max, j_max) -> tuple[np.nd
     j = np.diff(a, axis=1) / dt
     v_prev, v, a = v[:, :-1], v[:, 1:], a[:, 1:]
     rate = j_max / a_max
-    # a_k ≤ min(A, r (V − v_{k−1})) and a_k ≥ max(−A, r (−V − v_{k−1})), relative to A
-    over = a - np.minimum(rate * (v_max - v_prev), a_max)
-    under = np.maximum(rate * (-v_max - v_prev), -a_max) - a
-    band = 1.0 + np.max(np.maximum(over, under) / a_max, axis=0)
+    band = np.max(
+        np.maximum(_band_dilation(a, v_prev, rate, v_max), _band_dilation(-a, -v_prev, rate, v_max)), axis=0
+    )
     return (
         np.max(np.abs(v) / v_max, axis=0),
         np.max(np.abs(a) / a_max, axis=0),
         np.max(np.abs(j) / j_max, axis=0),
         band,
     )
+
+
+def _band_dilation(a: np.ndarray, v_prev: np.ndarray, rate: np.ndarray, v_max: np.ndarray) -> np.ndarray:
+    """Return the least dilation k ≥ 0 with a / k² ≤ r (V − v_{k−1} / k): the band's, per sample and joint.
+
+    A dilation t → k t scales a_k by 1/k² and v_{k−1} by 1/k, so the band a_k ≤ r (V − v_{k−1})
+    holds from the positive root of r V k² − r v_{k−1} k − a_k = 0 on (0 where a_k ≤ 0: the
+    band holds for any k ≥ |v_{k−1}| / V, the velocity ratio's). k ≤ 1 within the band. Its
+    square is the band entry of :func:`_stream_ratios`, so that √ of it is the dilation the
+    repair needs: held out (A / J up to 2.4 s, r V ~ 0.3 rad/s² ≪ A = 24), an excess 0.1
+    rad/s² over the band is 1.004 relative to A, and 30 dilations by √1.004 did not remove it.
+    """
+    rv = rate * v_max
+    root = rate * v_prev + np.sqrt((rate * v_prev) ** 2 + 4.0 * rv * np.maximum(a, 0.0))
+    return np.where(a > 0.0, root / (2.0 * rv), 0.0) ** 2
 
 
 def _knot_states(t: np.ndarray, q: np.ndarray) -> KnotStates:
