@@ -190,3 +190,28 @@ def test_the_notebook_iframe_draws(browser, panda, tmp_path):
     assert errors == []
     assert all(url.startswith(("file:", "blob:", "data:", "about:")) for url in requests), requests
     page.close()
+
+
+def test_an_upright_arm_is_in_view_over_the_whole_motion(browser, panda, tmp_path):
+    """The Panda stretched upright (joint 4 at its upper limit, 1.1 m tall) turning about joint 1.
+
+    Held out: the camera stood at 0.8 of the distance that fits the motion's bounding sphere into
+    the view, and the page showed neither the hand nor the base (the arm's projected box from
+    y = −63 to 637 px on a 600 px page). Now its box, at the first frame and the last, lies within
+    the page above the play bar.
+    """
+    t = np.linspace(0.0, 1.0, 11)
+    a = np.array([0.0, 0.0, 0.0, -0.0698, 0.0, 0.0, 0.0])
+    b = a + np.array([1.0, 0, 0, 0, 0, 0, 0])
+    traj = pl.Trajectory(t, a + t[:, None] * (b - a), arm=panda)
+    shown = view.write_html(traj, panda, tmp_path / "upright.html", fps=10)
+    page, _, _ = _open(browser, (tmp_path / "upright.html").as_uri())
+    _wait(page)
+    width, height = page.viewport_size["width"], page.viewport_size["height"]
+    bar = page.locator("#bar").bounding_box()
+    for frame in (0, shown.frames - 1):
+        page.evaluate(f"window.plannerView.setFrame({frame})")
+        box = page.evaluate("window.plannerView.armBox()")
+        assert 0 <= box["left"] < box["right"] <= width, (frame, box)
+        assert 0 <= box["top"] < box["bottom"] <= min(height, bar["y"]), (frame, box)
+    page.close()

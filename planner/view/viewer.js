@@ -119,7 +119,10 @@ async function main() {
     const toward = objects.getCenter(new THREE.Vector3());
     if (Math.hypot(toward.x, toward.y) > 1e-3) azimuth = Math.atan2(toward.y, toward.x) - 1.2;
   }
-  const orbit = { azimuth, elevation: 0.45, distance: (0.8 * radius) / Math.sin((20 * Math.PI) / 180) };
+  // far enough that the bounding sphere fits the narrower half-angle of view, with 10 % to spare (the
+  // bar over the bottom of the page); at 0.8 of it an upright Panda or iiwa lost its hand and base
+  const half = Math.min((20 * Math.PI) / 180, Math.atan(camera.aspect * Math.tan((20 * Math.PI) / 180)));
+  const orbit = { azimuth, elevation: 0.45, distance: (1.1 * radius) / Math.sin(half) };
   function place() {
     const c = Math.cos(orbit.elevation);
     camera.position.set(target.x + orbit.distance * c * Math.cos(orbit.azimuth),
