@@ -450,6 +450,26 @@ def test_cli_export_into_a_folder_says_so(tmp_path, capsys, armar_min_jerk):
     assert len(err) == 1 and f"{tmp_path}: is a folder; give the export file" in err[0], err
 
 
+def test_a_file_where_a_folder_must_be_is_named(tmp_path, capsys, armar_min_jerk):
+    """OUT under a path whose folder is a file (held out: "File exists"): the API and the CLI name it.
+
+    One line, exit 2, nothing written; the same for ``planner view``'s page.
+    """
+    from planner.cli import main
+
+    armar_min_jerk.save(tmp_path / "t.npz")
+    for out in (tmp_path / "t.npz" / "m.yaml", tmp_path / "t.npz" / "a" / "b" / "m.csv"):
+        with pytest.raises(pl.errors.InvalidInput, match=f"{tmp_path / 't.npz'} is a file, not a folder"):
+            export.write(armar_min_jerk, out)
+        assert main(["export", str(tmp_path / "t.npz"), str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"{tmp_path / 't.npz'} is a file, not a folder" in err[0], err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.npz"]
+    page = pl.view.show(armar_min_jerk, pl.robots.armar7(), fps=4)
+    with pytest.raises(pl.errors.InvalidInput, match="is a file, not a folder"):
+        page.save(tmp_path / "t.npz" / "v.html")
+
+
 def _long_stream(samples: int, amplitude: float, frequency: float) -> pl.Trajectory:
     """A smooth motion of two joints sampled at 1 kHz for (samples - 1) / 1000 s."""
     t = np.linspace(0.0, (samples - 1) / 1000.0, samples)

@@ -65,8 +65,9 @@ class View:
             with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as f:
                 f.write(self.html)
         except OSError as exc:
-            why = exc.strerror or " ".join(str(exc).split())[:200] or type(exc).__name__
-            raise InvalidInput(f"cannot write the page {path}: {why}") from exc
+            from planner.export.files import write_reason
+
+            raise InvalidInput(f"cannot write the page {path}: {write_reason(exc, path)}") from exc
         return path
 
 
