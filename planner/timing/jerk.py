@@ -92,7 +92,6 @@ _MARGIN = 1e-6  # the loop makes every ratio ≤ 1 − _MARGIN
 _CAP_ROUNDS = 4  # TOPP-RA re-solves with a lowered speed cap
 _DILATIONS = 30  # uniform dilations after them
 _CAP_SHRINK = 0.98  # applied to the factor f of the excess
-_BAND_SHRINK = 0.95  # the factor where only libfranka's band is exceeded
 _BAND = 0.3  # velocity margin (1 − β) V = _BAND A² / J below the velocity limit for TOPP-RA
 _MIN_BETA = 0.5  # the smallest velocity factor β
 _ALPHA = 0.99  # TOPP-RA's acceleration limits: 1 % below A (the smoothing's rounding of them)
