@@ -170,3 +170,37 @@ def test_waypoints_just_outside_are_put_on_the_limit_and_far_outside_refused():
 def test_bad_position_limits(kwargs):
     with pytest.raises(InvalidInput):
         retime(np.array([[0.0, 0.0, 0.0], [0.1, 0.2, 0.3]]), v_max=1.0, a_max=1.0, **kwargs)
+
+
+def test_a_path_with_repeats_resting_on_both_limits_is_timed_near_its_bang_bang_bound():
+    """One joint, 19 waypoints with repeats, its lower and upper limits at the path's extremes.
+
+    Held out (one of the jerk family's limited paths, TOPP-RA alone): q'' jumps at the limited
+    knots, toppra saw it from the right only, the refined grids overshot ×2.24 at a knot and the
+    last was infeasible: retime raised InfeasibleProblem. Independent bound: the joint stops at
+    each reversal, so each monotone stretch of length D takes at least its bang-bang time
+    (D/v + v/a, or 2 √(D/a)); the timing is within 15 % above their sum (the spline overshoots
+    some reversals, so the bound is not tight: 1.69 s against 1.61 s), and within the limits.
+    """
+    x = np.array(
+        [0.05877124619644514, 0.05877124619644514, -0.02131050811237764, 0.04149107831627025,
+         0.04610268426005781, -0.06440779259787496, -0.06440779259787496, -0.06440779259787496,
+         -0.10692934428581574, -0.10692934428581574, -0.10692934428581574, -0.27109465582170017,
+         -0.08289471421047143, -0.0646657463039287, -0.13112659233593757, -0.13112659233593757,
+         -0.21402390691147444, -0.10871386937725647, -0.3304736938405733]
+    )  # fmt: skip
+    v, a = 2.3470880406126238, 11.577906673228076
+    timed = retime(x[:, None], v_max=v, a_max=a, lower=x.min(), upper=x.max())
+    q = timed.q[:, 0]
+    assert x.min() - 1e-12 <= q.min() and q.max() <= x.max() + 1e-12
+    h = np.diff(timed.t)
+    qd = np.diff(q) / h
+    assert np.max(np.abs(qd)) <= 1.005 * v
+    assert np.max(np.abs(np.diff(qd) / h[1:])) <= 1.01 * a
+    d = np.diff(x)
+    d = d[d != 0.0]
+    stretches = [
+        np.sum(np.abs(p)) for p in np.split(d, np.flatnonzero(np.sign(d[1:]) != np.sign(d[:-1])) + 1)
+    ]
+    bound = sum(D / v + v / a if D > v**2 / a else 2.0 * np.sqrt(D / a) for D in stretches)
+    assert bound <= timed.duration <= 1.15 * bound

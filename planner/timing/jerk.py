@@ -243,6 +243,8 @@ def _constraint_classes():
         solver has one constraint less to intersect.
         """
 
+        velocity_only = True  # q' is continuous: no left-side copy (retime._solve_once)
+
         def __init__(self, v_max: np.ndarray, cap: np.ndarray):
             super().__init__()
             self.v_max, self.cap, self.dof = v_max, cap, len(v_max)

@@ -293,6 +293,7 @@ class _Path:
 
         self.ss_waypoints, self._q = ss, Q
         self.length = float(np.sum(np.linalg.norm(np.diff(Q, axis=0), axis=1)))  # [rad] of the chords
+        self.jumps = np.zeros(0, dtype=int)  # the knots (indices) where q'' may jump (_geometric_path)
         self.cspl = PPoly(coefficients, ss)
         self._derivatives = (self.cspl, self.cspl.derivative(1), self.cspl.derivative(2))
 
@@ -501,8 +502,10 @@ def _constraints(v_max: tuple, a_max: tuple):
     """Build toppra's joint velocity and acceleration constraints (stateless, reused per limits)."""
     import toppra.constraint as constraint
 
+    velocity = constraint.JointVelocityConstraint(np.column_stack([-np.array(v_max), np.array(v_max)]))
+    velocity.velocity_only = True  # q' is continuous: no left-side copy (_solve_once)
     return (
-        constraint.JointVelocityConstraint(np.column_stack([-np.array(v_max), np.array(v_max)])),
+        velocity,
         constraint.JointAccelerationConstraint(np.column_stack([-np.array(a_max), np.array(a_max)])),
     )
 
@@ -531,6 +534,7 @@ def _geometric_path(Q: np.ndarray, limits) -> _GeometricPath:
     spline_c = CubicSpline(ss, Q)  # not-a-knot, as toppra.SplineInterpolator
     coefficients, jumps = _limited_slopes(ss, Q, spline_c, limits)
     spline = _Path(ss, Q, coefficients)
+    spline.jumps = jumps
     grid = _initial_grid(ss, min(max(_GRID, 10 * Q.shape[0]), 1000), jumps)
     limited = int(np.sum(np.any(coefficients != spline_c.c, axis=(0, 2))))
     return _GeometricPath(Q, ss, spline, limited, grid)
@@ -547,13 +551,46 @@ class _Chord:
     ṡ² is L² times larger on u̇².
     """
 
-    def __init__(self, spline: _Path):
-        self.spline, self.scale = spline, max(spline.length, _MIN_CHORD)
+    def __init__(self, spline: _Path, side: Literal["left", "right"] = "right"):
+        self.spline, self.scale, self.side = spline, max(spline.length, _MIN_CHORD), side
         self.dof = spline.dof
         self.path_interval = np.array([0.0, self.scale])
 
     def __call__(self, path_positions, order: int = 0) -> np.ndarray:
-        return self.spline(np.asarray(path_positions) / self.scale, order) / self.scale**order
+        s = np.asarray(path_positions) / self.scale
+        if self.side == "left":  # at a knot, the piece before it
+            return _spline_derivatives(self.spline, s, side="left")[order] / self.scale**order
+        return self.spline(s, order) / self.scale**order
+
+
+@functools.lru_cache(maxsize=1)
+def _left_side_class():
+    """Return the toppra constraint class :class:`LeftSide` (built on first use: toppra imported then)."""
+    from toppra.constraint.linear_constraint import LinearConstraint
+
+    class LeftSide(LinearConstraint):
+        """A constraint on the path's derivatives from the left: at a knot, those of the piece before it.
+
+        The limited path is C¹ only (:func:`_limited_slopes`): q'' jumps at the ends of its
+        limited pieces, and toppra evaluates the path from the right at a gridpoint on such a
+        knot, so the end of the segment before it (the interpolated row at s_{i+1}, with u_i)
+        went unconstrained by the piece it lies on. Held out: a path with repeated waypoints
+        resting on its limits, |q''| three times larger on the left of a knot, overshot
+        ×2.24 there on every refined grid, and the last refinement was infeasible
+        (InfeasibleProblem from retime). This copy of ``inner`` sees the left derivatives.
+        """
+
+        def __init__(self, inner):
+            super().__init__()
+            self.inner, self.dof, self.identical = inner, inner.dof, inner.identical
+            self.discretization_type = inner.discretization_type
+
+        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+            return self.inner.compute_constraint_params(
+                _Chord(path.spline, "left"), gridpoints, *args, **kwargs
+            )
+
+    return LeftSide
 
 
 def _solve_once(spline, grid: np.ndarray, constraints: list) -> np.ndarray:
@@ -568,6 +605,9 @@ def _solve_once(spline, grid: np.ndarray, constraints: list) -> np.ndarray:
     chord = _Chord(spline)
     gridpoints = grid * chord.scale
     gridpoints[-1] = chord.scale
+    if spline.jumps.size:  # q'' jumps at some knots: the acceleration rows from the left too
+        left = _left_side_class()
+        constraints = constraints + [left(c) for c in constraints if not getattr(c, "velocity_only", False)]
     instance = algo.TOPPRA(constraints, chord, gridpoints=gridpoints)
     with silenced():
         _, sd, _ = instance.compute_parameterization(0.0, 0.0)
@@ -599,14 +639,21 @@ def _solve(
     on every refined grid); at most ``refinements`` refined grids. Returns the grid (M,)
     whose timing, dilated by its predicted overshoot, is the shortest of those solved (a
     refinement can make it worse: segments of 10⁻¹⁰ of the path make TOPP-RA's s̈ the
-    rounding of ṡ² over their length), its ṡ (M,) [1/s], the segments' predicted
-    overshoot r_i (M − 1,) (:func:`_segment_errors`) and the number of solves.
+    rounding of ṡ² over their length; or toppra finds a refined grid infeasible, then the
+    refinement stops there), its ṡ (M,) [1/s], the segments' predicted overshoot r_i
+    (M − 1,) (:func:`_segment_errors`) and the number of solves. InfeasibleProblem only
+    from the first grid.
     """
     solves, best_time = 0, np.inf
     best: tuple[np.ndarray, np.ndarray, np.ndarray] = (grid, np.zeros(0), np.zeros(0))
     while True:
         solves += 1
-        sd = _solve_once(spline, grid, constraints + ([] if extra is None else extra(grid)))
+        try:
+            sd = _solve_once(spline, grid, constraints + ([] if extra is None else extra(grid)))
+        except InfeasibleProblem:
+            if solves == 1:
+                raise
+            return (*best, solves)  # toppra fails on a refined grid: the best grid solved stands
         ratios, change = _segment_errors(spline, grid, sd, v_max, a_max)
         dilated = _duration(grid, sd) * max(1.0, float(np.max(ratios)))
         if solves == 1 or dilated < best_time:
