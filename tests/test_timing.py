@@ -259,3 +259,56 @@ def test_out_and_back_on_a_line_stops_at_the_cusp(K):
     _within_limits(timed, v_max, a_max)
     i = np.argmax(timed.q @ d)
     assert np.linalg.norm(timed.qd[i]) < 0.05 * np.linalg.norm(v_max)
+
+
+def test_long_random_walk_is_near_the_fine_grid_optimum():
+    """300 waypoints of a 7-joint random walk (steps N(0, 0.01) rad): the path turns at every knot.
+
+    Held out: the grid refinement cut segments of 9e-8 of the path down to 2e-11, where TOPP-RA's s̈
+    is the rounding of ṡ² over the segment, its overshoot grew with every cut (1.07, 1.9, 6.3, 25)
+    and the last, worst grid was dilated: 1,048 s against 42 s. Now within 1 % of toppra on a
+    uniform 20,000-point grid (67 per knot interval), and within the limits.
+    """
+    W = np.cumsum(np.random.default_rng(0).normal(scale=0.01, size=(300, 7)), axis=0)
+    v_max, a_max = np.ones(7), np.full(7, 2.0)
+    timed = retime(W, v_max=v_max, a_max=a_max, dt=0.01)
+    _within_limits(timed, v_max, a_max)
+    assert timed.duration <= 1.01 * _fine_toppra_duration(W, v_max, a_max)
+
+
+@pytest.mark.parametrize("offset", [1e-8, 1e-7, 1e-6])
+def test_near_duplicate_waypoints_take_the_time_of_the_path_without_them(offset):
+    """15 waypoints, each followed by a near-duplicate ``offset`` rad away in a random direction.
+
+    Held out: the spline through pairs 10⁻⁷ rad apart (5·10⁻⁹ of the path length) has q'' that
+    is rounding noise on the piece between them, and the timing took 181 s (10⁻⁸: 295 s) against
+    23.6 s for the path without the near-duplicates. Now within 1 % of that, within the limits,
+    and every waypoint within 10⁻⁶ of the path length of a sample's path.
+    """
+    rng = np.random.default_rng(5)
+    W0 = rng.uniform(-1.0, 1.0, (15, 5))
+    W = np.repeat(W0, 2, axis=0)
+    W[1::2] += offset * rng.normal(size=W0.shape)
+    v_max, a_max = np.ones(5), np.full(5, 3.0)
+    timed = retime(W, v_max=v_max, a_max=a_max, dt=0.002)
+    _within_limits(timed, v_max, a_max)
+    assert timed.duration <= 1.01 * retime(W0, v_max=v_max, a_max=a_max, dt=0.002).duration
+    length = np.sum(np.linalg.norm(np.diff(W, axis=0), axis=1))
+    step = np.max(np.linalg.norm(np.diff(timed.q, axis=0), axis=1))
+    for w in W:
+        assert np.min(np.linalg.norm(timed.q - w, axis=1)) <= step + 1e-6 * length
+
+
+@pytest.mark.parametrize("length", [1e-4, 1e-5, 1e-6, 1e-7, 1e-9])
+def test_a_tiny_straight_move_is_the_triangle(length):
+    """Two waypoints ``length`` apart along d: the slowest joint's triangle 2 √(L |d_j| / a).
+
+    Held out: from 10⁻⁵ to 10⁻⁷ rad, TOPP-RA in the normalized s ∈ [0, 1] had ṡ² ~ (v / L)²
+    ≥ 10¹⁰ and found "no feasible time parametrization".
+    """
+    d = np.array([0.3, -0.5, 0.2])
+    W = np.array([np.zeros(3), length * d])
+    timed = retime(W, v_max=1.0, a_max=2.0, dt=1e-6)
+    assert timed.duration == pytest.approx(2.0 * np.sqrt(length * 0.5 / 2.0), rel=0.01)
+    _within_limits(timed, np.ones(3), np.full(3, 2.0))
+    np.testing.assert_array_equal(timed.q[-1], W[-1])

@@ -92,7 +92,6 @@ _MARGIN = 1e-6  # the loop makes every ratio ≤ 1 − _MARGIN
 _CAP_ROUNDS = 4  # TOPP-RA re-solves with a lowered speed cap
 _DILATIONS = 30  # uniform dilations after them
 _CAP_SHRINK = 0.98  # applied to the factor f of the excess
-_BAND_SHRINK = 0.95  # the factor where only libfranka's band is exceeded
 _BAND = 0.3  # velocity margin (1 − β) V = _BAND A² / J below the velocity limit for TOPP-RA
 _MIN_BETA = 0.5  # the smallest velocity factor β
 _ALPHA = 0.99  # TOPP-RA's acceleration limits: 1 % below A (the smoothing's rounding of them)
@@ -125,10 +124,11 @@ def controller_view(q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, n
 def _stream_ratios(q: np.ndarray, dt: float, v_max, a_max, j_max) -> tuple[np.ndarray, ...]:
     """Return per sample (N + 1,) the controller's largest ratios over the joints: |v|/V, |a|/A, |j|/J, band.
 
-    The band entry is 1 + the largest excess of a_k over libfranka's acceleration band
-    (module docstring) relative to A: ≤ 1 within it. Computed joint by joint along time
-    (arrays (n, N + 1)): a (7,) limit broadcast along the short axis of (N + 1, 7) arrays
-    is an order of magnitude slower in NumPy.
+    The band entry is k², k the least time dilation that brings a_k within libfranka's
+    acceleration band a_k ≤ r (V − v_{k−1}), r = J / A, and its mirror (module docstring;
+    :func:`_band_dilation`): ≤ 1 within it (a_k ≤ A is the acceleration ratio's).
+    Computed joint by joint along time (arrays (n, N + 1)): a (7,) limit broadcast along
+    the short axis of (N + 1, 7) arrays is an order of magnitude slower in NumPy.
     """
     qt = np.ascontiguousarray(q.T)
     v_max, a_max, j_max = v_max[:, None], a_max[:, None], j_max[:, None]
@@ -141,16 +141,30 @@ def _stream_ratios(q: np.ndarray, dt: float, v_max, a_max, j_max) -> tuple[np.nd
     j = np.diff(a, axis=1) / dt
     v_prev, v, a = v[:, :-1], v[:, 1:], a[:, 1:]
     rate = j_max / a_max
-    # a_k ≤ min(A, r (V − v_{k−1})) and a_k ≥ max(−A, r (−V − v_{k−1})), relative to A
-    over = a - np.minimum(rate * (v_max - v_prev), a_max)
-    under = np.maximum(rate * (-v_max - v_prev), -a_max) - a
-    band = 1.0 + np.max(np.maximum(over, under) / a_max, axis=0)
+    band = np.max(
+        np.maximum(_band_dilation(a, v_prev, rate, v_max), _band_dilation(-a, -v_prev, rate, v_max)), axis=0
+    )
     return (
         np.max(np.abs(v) / v_max, axis=0),
         np.max(np.abs(a) / a_max, axis=0),
         np.max(np.abs(j) / j_max, axis=0),
         band,
     )
+
+
+def _band_dilation(a: np.ndarray, v_prev: np.ndarray, rate: np.ndarray, v_max: np.ndarray) -> np.ndarray:
+    """Return the least dilation k ≥ 0 with a / k² ≤ r (V − v_{k−1} / k): the band's, per sample and joint.
+
+    A dilation t → k t scales a_k by 1/k² and v_{k−1} by 1/k, so the band a_k ≤ r (V − v_{k−1})
+    holds from the positive root of r V k² − r v_{k−1} k − a_k = 0 on (0 where a_k ≤ 0: the
+    band holds for any k ≥ |v_{k−1}| / V, the velocity ratio's). k ≤ 1 within the band. Its
+    square is the band entry of :func:`_stream_ratios`, so that √ of it is the dilation the
+    repair needs: held out (A / J up to 2.4 s, r V ~ 0.3 rad/s² ≪ A = 24), an excess 0.1
+    rad/s² over the band is 1.004 relative to A, and 30 dilations by √1.004 did not remove it.
+    """
+    rv = rate * v_max
+    root = rate * v_prev + np.sqrt((rate * v_prev) ** 2 + 4.0 * rv * np.maximum(a, 0.0))
+    return np.where(a > 0.0, root / (2.0 * rv), 0.0) ** 2
 
 
 def _knot_states(t: np.ndarray, q: np.ndarray) -> KnotStates:
@@ -229,6 +243,8 @@ def _constraint_classes():
         solver has one constraint less to intersect.
         """
 
+        velocity_only = True  # q' is continuous: no left-side copy (retime._solve_once)
+
         def __init__(self, v_max: np.ndarray, cap: np.ndarray):
             super().__init__()
             self.v_max, self.cap, self.dof = v_max, cap, len(v_max)
@@ -237,9 +253,8 @@ def _constraint_classes():
             dq = np.abs(path(gridpoints, 1))
             with np.errstate(divide="ignore"):
                 x_vel = np.min(np.where(dq > 0.0, (self.v_max / dq) ** 2, np.inf), axis=1)
-            xbound = np.column_stack(
-                [np.zeros(len(gridpoints)), np.minimum(np.minimum(x_vel, self.cap), _BIG)]
-            )
+            cap = self.cap * path.scale**2  # ṡ² of the cap on u̇² = (L ṡ)² (retime._Chord)
+            xbound = np.column_stack([np.zeros(len(gridpoints)), np.minimum(np.minimum(x_vel, cap), _BIG)])
             return None, None, None, None, None, None, xbound
 
     class LocalAcceleration(LinearConstraint):
@@ -447,12 +462,12 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
     a_topp = a_max * _ALPHA
     cap_class, acceleration_class = _constraint_classes()
     constraints = [_constraints(tuple(v_topp), tuple(a_topp))[1]]  # acceleration; the velocity's in the cap
-    last: list[np.ndarray] = []  # the speed cap of the last grid solved
+    caps: dict[int, np.ndarray] = {}  # the speed cap of each grid solved, by id (the grids are kept)
 
     def speed_cap(grid):
         x = _speed_limit_curve(spline, grid, v_topp, a_topp, j_max, dt)
-        last[:] = [_spread(grid, x, _SPREAD * window * np.sqrt(x))]
-        return [cap_class(v_topp, last[0])]
+        caps[id(grid)] = _spread(grid, x, _SPREAD * window * np.sqrt(x))
+        return [cap_class(v_topp, caps[id(grid)])]
 
     grid, sd, overshoot, solves = _solve(spline, path.grid, constraints, v_topp, a_topp, extra=speed_cap)
     alpha = np.ones(len(grid))  # the repairs' local acceleration factors (of a_topp)
@@ -463,7 +478,7 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
         overshoot, _ = _segment_errors(spline, grid, sd, v_topp, a_topp)
         return sd / max(1.0, float(np.max(overshoot)) * (1.0 + 1e-4))
 
-    cap = last[0]  # the speed cap the timing was solved under
+    cap = caps[id(grid)]  # the speed cap the timing was solved under (of the grid _solve chose)
     sd = sd / max(1.0, float(np.max(overshoot)) * (1.0 + 1e-4))  # its overshoot between gridpoints
     dilation = 1.0
     for rounds in range(1, _CAP_ROUNDS + _DILATIONS + 2):

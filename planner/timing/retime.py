@@ -88,7 +88,9 @@ _PER_KNOT = 4
 _JUMP_GAP = 1e-3  # of the piece before a knot where q'' jumps: a second gridpoint there
 _WAYPOINT_TOL = 1e-9  # rad: waypoints this close outside a limit are put onto it
 _POSITION_TOL = 1e-12  # rad: the returned samples' tolerance on the position limits
-_MIN_SPACING = 1e-9  # of the path length: the closest consecutive spline knots
+_MIN_SPACING = 1e-6  # of the path length: the closest consecutive spline knots (_chord_knots)
+_MIN_CHORD = 1e-8  # rad: the least chord length toppra solves in (_Chord)
+_MIN_REFINED = 1e-6  # of the path length: a refinement puts no gridpoint closer to another
 
 
 def _waypoints(path) -> np.ndarray:
@@ -114,8 +116,13 @@ def _chord_knots(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     A waypoint that follows the last kept one by less than _MIN_SPACING of the path length
     (a repeat, the rounding-level steps of a motion coming to rest) is dropped, the last
     waypoint kept in place of the one before it: spline knots that close make its q''
-    the rounding error of the waypoints over the square of their spacing, and TOPP-RA
-    then finds no feasible timing. Raises InvalidInput for a path that does not move
+    the rounding error of the waypoints over the square of their spacing (ε / h², with
+    h = 10⁻⁶ about 10⁻⁴ of the path length per unit s², far below its curvature), and
+    TOPP-RA then finds no feasible timing, or one that the verification dilates many
+    times over. Held out: 15 pairs of waypoints 10⁻⁷ rad apart (5·10⁻⁹ of the path) took
+    181 s, the path without the repeats 23.6 s; q'' on the 3.4·10⁻⁹ piece between a pair
+    was not linear (1394, 826, 1747 at its ends and middle). A dropped waypoint is within
+    10⁻⁶ of the path length of the path. Raises InvalidInput for a path that does not move
     (length ≤ 10⁻¹² rad).
     """
     for _ in range(len(Q)):
@@ -285,6 +292,8 @@ class _Path:
         from scipy.interpolate import PPoly
 
         self.ss_waypoints, self._q = ss, Q
+        self.length = float(np.sum(np.linalg.norm(np.diff(Q, axis=0), axis=1)))  # [rad] of the chords
+        self.jumps = np.zeros(0, dtype=int)  # the knots (indices) where q'' may jump (_geometric_path)
         self.cspl = PPoly(coefficients, ss)
         self._derivatives = (self.cspl, self.cspl.derivative(1), self.cspl.derivative(2))
 
@@ -352,7 +361,8 @@ def _sample(spline, grid: np.ndarray, sd: np.ndarray, dt: float):
         t_grid = np.concatenate([[0.0], np.cumsum(2.0 * ds / (sd[:-1] + sd[1:]))])
     T = t_grid[-1]
     check_samples(T, "retimed path", dt=dt)
-    t = np.linspace(0.0, T, max(int(round(T / dt)), 2) + 1)
+    # T / round(T / dt) may be below dt: never below MIN_DT (a Trajectory's least step)
+    t = np.linspace(0.0, T, max(1, min(max(int(round(T / dt)), 2), int(T / MIN_DT))) + 1)
     i = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(ds) - 1)
     tau = t - t_grid[i]
     s_dot = sd[i] + sdd[i] * tau
@@ -462,7 +472,8 @@ def _refine(grid: np.ndarray, ratios: np.ndarray, change: np.ndarray, knots: np.
     ⌈4 (r_i − 1) / _REFINE_TOL⌉ equal pieces and receives the spline knots inside it (the
     third derivative jumps there), one whose constraint terms change too much
     (c_i > _CHANGE) is cut into ⌈4 c_i / _CHANGE⌉, at most 16 (both errors shrink with the
-    segment length); its neighbours are bisected (the solved ṡ there changes too).
+    segment length); its neighbours are bisected (the solved ṡ there changes too). No point
+    is put within _MIN_REFINED of a gridpoint or of another new one.
     """
     over = ratios > 1.0 + _REFINE_TOL / 2
     need = np.maximum(
@@ -475,7 +486,15 @@ def _refine(grid: np.ndarray, ratios: np.ndarray, change: np.ndarray, knots: np.
     near = near[(near >= 0) & (near < len(ratios))]
     cuts = [grid[i] + (grid[i + 1] - grid[i]) * np.arange(1, pieces[i]) / pieces[i] for i in bad]
     inside = over[np.clip(np.searchsorted(grid, knots, side="right") - 1, 0, len(ratios) - 1)]
-    return _merge(grid, (grid[near] + grid[near + 1]) / 2, knots[inside], *cuts)
+    new = np.unique(np.concatenate([(grid[near] + grid[near + 1]) / 2, knots[inside], *cuts]))
+    # a point closer than _MIN_REFINED to a gridpoint makes a segment on whose left end TOPP-RA's
+    # s̈ = Δṡ² / (2Δs) is free (constraints hold at gridpoints only), up to the rounding of ṡ²
+    # over its length: refining it made the overshoot grow (held out: 300 random-walk
+    # waypoints, r 1.07 on a segment of 9e-8, then 1.9, 6.3, 25 on cuts of it)
+    i = np.clip(np.searchsorted(grid, new), 1, len(grid) - 1)
+    new = new[np.minimum(new - grid[i - 1], grid[i] - new) > _MIN_REFINED]
+    new = new[np.concatenate([[True], np.diff(new) > _MIN_REFINED])] if new.size else new
+    return _merge(grid, new)
 
 
 @functools.lru_cache(maxsize=32)
@@ -483,8 +502,10 @@ def _constraints(v_max: tuple, a_max: tuple):
     """Build toppra's joint velocity and acceleration constraints (stateless, reused per limits)."""
     import toppra.constraint as constraint
 
+    velocity = constraint.JointVelocityConstraint(np.column_stack([-np.array(v_max), np.array(v_max)]))
+    velocity.velocity_only = True  # q' is continuous: no left-side copy (_solve_once)
     return (
-        constraint.JointVelocityConstraint(np.column_stack([-np.array(v_max), np.array(v_max)])),
+        velocity,
         constraint.JointAccelerationConstraint(np.column_stack([-np.array(a_max), np.array(a_max)])),
     )
 
@@ -513,22 +534,85 @@ def _geometric_path(Q: np.ndarray, limits) -> _GeometricPath:
     spline_c = CubicSpline(ss, Q)  # not-a-knot, as toppra.SplineInterpolator
     coefficients, jumps = _limited_slopes(ss, Q, spline_c, limits)
     spline = _Path(ss, Q, coefficients)
+    spline.jumps = jumps
     grid = _initial_grid(ss, min(max(_GRID, 10 * Q.shape[0]), 1000), jumps)
     limited = int(np.sum(np.any(coefficients != spline_c.c, axis=(0, 2))))
     return _GeometricPath(Q, ss, spline, limited, grid)
 
 
+class _Chord:
+    """The path q(s) seen by toppra in its chord length u = L s [rad] (L the chords' length).
+
+    dⁱq/duⁱ = q⁽ⁱ⁾(s) / Lⁱ, so that u̇ = L ṡ is the joint-space speed [rad/s], of the order of
+    the velocity limits whatever the path's length: in s ∈ [0, 1], ṡ² ~ (v / L)² passes
+    toppra's bounds on a short path (held out: two waypoints 10⁻⁵ rad apart, ṡ² ~ 10¹⁰:
+    "no feasible time parametrization"). ``scale`` is L, at least _MIN_CHORD (10⁻⁸ rad:
+    on a shorter u the gridpoints would be closer than toppra resolves); a speed cap on
+    ṡ² is L² times larger on u̇².
+    """
+
+    def __init__(self, spline: _Path, side: Literal["left", "right"] = "right"):
+        self.spline, self.scale, self.side = spline, max(spline.length, _MIN_CHORD), side
+        self.dof = spline.dof
+        self.path_interval = np.array([0.0, self.scale])
+
+    def __call__(self, path_positions, order: int = 0) -> np.ndarray:
+        s = np.asarray(path_positions) / self.scale
+        if self.side == "left":  # at a knot, the piece before it
+            return _spline_derivatives(self.spline, s, side="left")[order] / self.scale**order
+        return self.spline(s, order) / self.scale**order
+
+
+@functools.lru_cache(maxsize=1)
+def _left_side_class():
+    """Return the toppra constraint class :class:`LeftSide` (built on first use: toppra imported then)."""
+    from toppra.constraint.linear_constraint import LinearConstraint
+
+    class LeftSide(LinearConstraint):
+        """A constraint on the path's derivatives from the left: at a knot, those of the piece before it.
+
+        The limited path is C¹ only (:func:`_limited_slopes`): q'' jumps at the ends of its
+        limited pieces, and toppra evaluates the path from the right at a gridpoint on such a
+        knot, so the end of the segment before it (the interpolated row at s_{i+1}, with u_i)
+        went unconstrained by the piece it lies on. Held out: a path with repeated waypoints
+        resting on its limits, |q''| three times larger on the left of a knot, overshot
+        ×2.24 there on every refined grid, and the last refinement was infeasible
+        (InfeasibleProblem from retime). This copy of ``inner`` sees the left derivatives.
+        """
+
+        def __init__(self, inner):
+            super().__init__()
+            self.inner, self.dof, self.identical = inner, inner.dof, inner.identical
+            self.discretization_type = inner.discretization_type
+
+        def compute_constraint_params(self, path, gridpoints, *args, **kwargs):
+            return self.inner.compute_constraint_params(
+                _Chord(path.spline, "left"), gridpoints, *args, **kwargs
+            )
+
+    return LeftSide
+
+
 def _solve_once(spline, grid: np.ndarray, constraints: list) -> np.ndarray:
     """Return TOPP-RA's rest-to-rest ṡ (M,) on ``grid`` [1/s], ≥ 0.
 
+    TOPP-RA solves in the chord length u = L s (:class:`_Chord`) and u̇ / L is returned.
     InfeasibleProblem when it finds no parametrization or stops the motion on a whole
     segment (ṡ = 0 at both its ends: it would take forever).
     """
     import toppra.algorithm as algo
 
-    instance = algo.TOPPRA(constraints, spline, gridpoints=grid)
+    chord = _Chord(spline)
+    gridpoints = grid * chord.scale
+    gridpoints[-1] = chord.scale
+    if spline.jumps.size:  # q'' jumps at some knots: the acceleration rows from the left too
+        left = _left_side_class()
+        constraints = constraints + [left(c) for c in constraints if not getattr(c, "velocity_only", False)]
+    instance = algo.TOPPRA(constraints, chord, gridpoints=gridpoints)
     with silenced():
         _, sd, _ = instance.compute_parameterization(0.0, 0.0)
+    if sd is not None:
+        sd = sd / chord.scale
     if sd is None or not np.all(np.isfinite(sd)):
         raise InfeasibleProblem(
             "TOPP-RA found no feasible time parametrization of the path under these limits",
@@ -552,20 +636,42 @@ def _solve(
     """Solve TOPP-RA on ``grid``, refined where the solution is off (module docstring).
 
     ``extra(grid)``, when given, returns further toppra constraints for a grid (re-built
-    on every refined grid); at most ``refinements`` refined grids. Returns the last grid
-    (M,), its ṡ (M,) [1/s], the segments' predicted overshoot r_i (M − 1,)
-    (:func:`_segment_errors`) and the number of solves.
+    on every refined grid); at most ``refinements`` refined grids. Returns the grid (M,)
+    whose timing, dilated by its predicted overshoot, is the shortest of those solved (a
+    refinement can make it worse: segments of 10⁻¹⁰ of the path make TOPP-RA's s̈ the
+    rounding of ṡ² over their length; or toppra finds a refined grid infeasible, then the
+    refinement stops there), its ṡ (M,) [1/s], the segments' predicted overshoot r_i
+    (M − 1,) (:func:`_segment_errors`) and the number of solves. InfeasibleProblem only
+    from the first grid.
     """
-    solves = 0
+    solves, best_time = 0, np.inf
+    best: tuple[np.ndarray, np.ndarray, np.ndarray] = (grid, np.zeros(0), np.zeros(0))
     while True:
         solves += 1
-        sd = _solve_once(spline, grid, constraints + ([] if extra is None else extra(grid)))
+        try:
+            sd = _solve_once(spline, grid, constraints + ([] if extra is None else extra(grid)))
+        except InfeasibleProblem:
+            if solves == 1:
+                raise
+            return (*best, solves)  # toppra fails on a refined grid: the best grid solved stands
         ratios, change = _segment_errors(spline, grid, sd, v_max, a_max)
+        dilated = _duration(grid, sd) * max(1.0, float(np.max(ratios)))
+        if solves == 1 or dilated < best_time:
+            best, best_time = (grid, sd, ratios), dilated
         # the first grid's overshoot is dilated away when small, a refined grid's only when tiny
         refine = np.max(ratios) > (_RESOLVE if solves == 1 else 1.0 + _REFINE_TOL) or np.max(change) > _CHANGE
         if not refine or solves > refinements:
-            return grid, sd, ratios, solves
+            return (*best, solves)
         grid = _refine(grid, ratios, change, spline.cspl.x[1:-1])
+
+
+def _duration(grid: np.ndarray, sd: np.ndarray) -> float:
+    """Return the duration [s] of the constant-path-acceleration timing through (s_i, ṡ_i).
+
+    T = Σ_i 2Δs_i / (ṡ_i + ṡ_{i+1}).
+    """
+    with np.errstate(over="ignore", divide="ignore"):
+        return float(np.sum(2.0 * np.diff(grid) / (sd[:-1] + sd[1:])))
 
 
 def _position_excess(q: np.ndarray, limits) -> float | None:
@@ -602,8 +708,9 @@ def retime(
     ----------
     path : array (K, n) or Trajectory
         Waypoints [rad] (a Trajectory's ``q``), 2 ≤ K ≤ ``MAX_PATH_POINTS``, within
-        ±``MAX_MAGNITUDE``; a waypoint less than 10⁻⁹ of the path length after the last
-        kept one is dropped (repeats, the rounding-level steps of a motion at rest).
+        ±``MAX_MAGNITUDE``; a waypoint less than 10⁻⁶ of the path length after the last
+        kept one is dropped (repeats, near-repeats, the rounding-level steps of a motion
+        at rest).
     v_max : ``"arm"``, float or array (n,)
         Joint velocity limits [rad/s], in [``MIN_RATE``, ``MAX_RATE``] (:mod:`planner._checks`).
         Default ``"arm"``: the ``arm``'s ``v_max`` (a URDF's joint velocity limits); then an
@@ -619,13 +726,13 @@ def retime(
         outside are put onto them), and so do the returned samples, to 10⁻¹² rad: the
         geometric path is limited where the spline would overshoot (module docstring).
     dt : float
-        Sample step [s] in [``MIN_DT``, ``MAX_DT``]; the step used is T / round(T / dt) so
-        the grid is uniform, or dt itself with ``j_max`` (the duration rounded up to whole
-        steps, and two more at the goal: the last three samples are the goal, so that the
-        controller's velocity and acceleration of the last command are 0). T / dt + 1 ≤
-        ``MAX_SAMPLES``: checked before TOPP-RA on the lower bound T ≥ max_j max(V_j /
-        v_max,j, 2 √(V_j / a_max,j)), V_j = Σ_k |ΔQ_k,j| (joint j's travel through the
-        waypoints), and on T itself before sampling.
+        Sample step [s] in [``MIN_DT``, ``MAX_DT``]; the step used is T / round(T / dt)
+        (never below ``MIN_DT``) so the grid is uniform, or dt itself with ``j_max`` (the
+        duration rounded up to whole steps, and two more at the goal: the last three
+        samples are the goal, so that the controller's velocity and acceleration of the
+        last command are 0). T / dt + 1 ≤ ``MAX_SAMPLES``: checked before TOPP-RA on the
+        lower bound T ≥ max_j max(V_j / v_max,j, 2 √(V_j / a_max,j)), V_j = Σ_k |ΔQ_k,j|
+        (joint j's travel through the waypoints), and on T itself before sampling.
     arm : Arm, optional
         Fills the hand positions ``x`` of the result; its limits are the default
         position limits, its ``v_max`` the default velocity limits.
