@@ -343,3 +343,27 @@ def _no_worse_than_the_whole_nlp(arm, fast, whole):
         assert np.all(q >= arm.lower) and np.all(q <= arm.upper)
         assert all(rec["error"] <= 1e-9 for rec in fast.info["via"])
         assert fast.info["target_error"] <= 1e-9
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_benchmarks_configurations_at_the_default_weight_equal_the_whole_nlp(arm, monkeypatch, seed):
+    """The via sets of benchmarks/trajopt.py --via --seeds 6: 5 configurations, 50 knots, w = 1e-4.
+
+    Through configurations the line search's trial points are IK-corrected (the hand positions
+    of the control points brought to their linearization's, hand_newton._line_search): the
+    whole NLP's optimum, every configuration reached at its time.
+    """
+    qs = _configurations(5, seed)
+    times = T * np.arange(1, 6) / 6
+    via = [Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]
+    kwargs = dict(target=arm.position(QG), duration=T, knots=50, cost="hand", v_max=None, via=via)
+    fast = min_jerk(arm, Q0, **kwargs)
+    assert fast.info["solver"] == "newton" and fast.info["kkt_residual"] <= 1e-7
+    _whole_nlp(monkeypatch)
+    whole = min_jerk(arm, Q0, **kwargs)
+    assert whole.info["solver"] == "ipopt"
+    assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)
+    np.testing.assert_allclose(fast.q, whole.q, atol=1e-5)
+    for rec, q in zip(fast.info["via"], qs, strict=True):
+        np.testing.assert_allclose(fast.at(rec["t"])[0], q, atol=1e-9)
+    assert fast.info["target_error"] <= 1e-9

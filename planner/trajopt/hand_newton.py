@@ -36,7 +36,11 @@ definite and banded like H (:func:`_gauss_newton_factor`); exact Newton steps re
 quadratic end, once H + ρAᵀA is positive definite again, and only an exact full step ends
 a run. From its start, which is on the rows, the steps stay feasible: each trial point
 is projected back onto the rows (Newton corrections within the span of H⁻¹Aᵀ) and accepted where the
-Lagrangian decreases (Armijo; else the step is halved). The start: through hand positions, the
+Lagrangian decreases (Armijo; else the step is halved). Through configurations (no hand-position
+via point) a trial point's control points are first moved by the least-change IK to the hand
+positions the step's linearization predicts (:func:`_line_search`): the step's self-motion
+kept, its hand path off the curved valley brought back (the benchmark's 6 configuration sets
+at w = 1e-4: 48 steps in all instead of 82, the same optima). The start: through hand positions, the
 hand-space minimum jerk through them tracked by IK toward the joint-cost optimum and projected
 onto the rows (:func:`_hand_path_start`), where that is within the bounds and below the
 joint-cost optimum's cost; else (and through configurations only) the joint-cost optimum.
@@ -655,10 +659,19 @@ class _Problem:
         self.position_rows = [r for r, (kind, _, _) in enumerate(self.rows) if kind == "position"]
         self.eye = np.eye(n)
         self.functions = functions
+        self._control_point_fk: _Buffered | None = None
         M = len(self.position_rows)
         if M:  # the hand rows' FK functions mapped over them: one call each
             self.point = _Buffered(functions["point"].map(M))
             self.point_jacobian = _Buffered(functions["point_jacobian"].map(M))
+
+    def control_point_fk(self) -> _Buffered:
+        """Return the hand positions and their Jacobians at all N + 3 control points, in one call (kept)."""
+        if self._control_point_fk is None:
+            self._control_point_fk = _Buffered(
+                self.functions["point_jacobian"].map(self.spline.layout.intervals + 3)
+            )
+        return self._control_point_fk
 
     def cost(self, C: np.ndarray) -> float:
         """Return f(C), normalized."""
@@ -904,7 +917,11 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
         if pb.bounds.activate_beyond(C):  # the start must be within them
             return None
     started = "joint cost"
-    if any(kind == "position" for kind, _, i in pb.rows if i is not None):
+    # IK-corrected trial points (:func:`_line_search`) through configurations only: through hand
+    # positions they took fewer steps (240 against 286 on the benchmark's 12 cases at w = 1e-4)
+    # but ended above the whole NLP's optimum on 2 of them (from the hand-path start: none)
+    curved = not any(kind == "position" for kind, _, i in pb.rows if i is not None)
+    if not curved:
         better = _hand_path_start(pb, C, s)
         if better is not None and pb.bounds is not None and pb.bounds.activate_beyond(better):
             pb.bounds.active, better = [], None  # beyond a bound: the joint-cost optimum
@@ -995,7 +1012,9 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
             return None
         d_c, d_s, lam, kkt = found
         lam[: pb.size] -= rho * g[: pb.size]  # the multipliers of the unpenalized system
-        accepted = _line_search(pb, kkt, (C, s, f, lam), (d_c, d_s), free_idx, float(grad @ d_c))
+        accepted = _line_search(
+            pb, kkt, (C, s, f, lam), (d_c, d_s), free_idx, float(grad @ d_c), curved=curved
+        )
         if accepted is None:
             return None
         C, s, alpha = accepted
@@ -1107,7 +1126,7 @@ def _nearest_ik(pb: _Problem, D: np.ndarray, R: np.ndarray, iterations: int = 8)
     ``iterations`` (a singular J, a D_i out of reach).
     """
     points = len(D)
-    fk = _Buffered(pb.functions["point_jacobian"].map(points))
+    fk = pb.control_point_fk()
     Q = R.copy()
     for _ in range(iterations + 1):
         P, J = fk(Q.T)
@@ -1275,19 +1294,27 @@ def _qp_step(
     return None
 
 
-def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: float):
+def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: float, *, curved: bool = False):
     """Return (C, s, α) of the accepted step from ``point`` along ``direction``, or None.
 
-    ``point`` = (C, s, f, λ), ``direction`` = (d_c, d_s) (the QP's, :func:`_qp_step`),
-    ``slope`` = ∇fᵀd_c. Feasible steps: the trial point α d, projected back onto the via rows
-    by Newton's corrections within the span of H⁻¹Aᵀ that leave the active bounds' rows
-    unchanged (the rows' Jacobian taken at the trial point: quadratic convergence,
-    :data:`_PROJECTIONS` at most, to :data:`_PROJECTED`), accepted where the Lagrangian
-    decreases (Armijo, within its rounding at the answer, ~1e-13 of f over 49 intervals);
-    else α halved, down to 10⁻⁸. Within the bounds: b(C + αd) is between b(C) and b(C + d),
-    both within them; where the corrections carry an inactive point over its bound, it
-    joins the active set and the corrections continue with its row brought to its bound
-    (H⁻¹ of its row added to the span): the accepted point is within every bound.
+    ``point`` = (C, s, f, λ), ``direction`` = (d_c, d_s) (the QP's, :func:`_qp_step`; λ the via
+    rows' multipliers, then the working bounds'), ``slope`` = ∇fᵀd_c. Feasible steps: the
+    trial point C + αd; with ``curved`` (through configurations, :func:`_newton`) each control
+    point then moved by the least-change IK (:func:`_nearest_ik`) to the hand position its
+    linearization predicts, p(C_i) + α J_i d_i (the step's self-motion kept, the hand positions
+    off the curved valley brought back; where the IK fails, C + αd itself). The trial point is
+    projected back onto the via rows by Newton's corrections within the span of H⁻¹Aᵀ that
+    bring the working bounds' rows to (1 − α) r_b, their value along the linear step (the
+    rows' Jacobian taken at the trial point: quadratic convergence, :data:`_PROJECTIONS` at
+    most, to :data:`_PROJECTED`), and accepted where the Lagrangian f + λᵀg of the via rows
+    and the working bounds decreases (Armijo on its slope ∇fᵀd − λ_bᵀr_b, within its rounding
+    at the answer, ~1e-13 of f over 49 intervals). The bounds' term counts: a working bound
+    up to :data:`_ON` off its value with λ ~1e5 makes ∇fᵀd > 0 (with IK-corrected steps
+    through hand positions, the benchmark's given-time seed 5: f alone then accepted only
+    α = 2⁻⁹, within the rounding allowance, step after step, to the step budget). Else α is
+    halved, down to 10⁻⁸. Where the IK or the corrections carry an inactive point over its
+    bound, it joins the active set and the corrections continue with its row brought to its
+    bound (H⁻¹ of its row added to the span): the accepted point is within every bound.
     """
     spline = pb.spline
     C, s, f, lam = point
@@ -1296,11 +1323,26 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
     P, n = c_vars.shape
     m = pb.size
     working = None if pb.bounds is None else list(pb.bounds.active)
+    held = 0 if working is None else len(working)
+    # the working bounds' residuals r_b at C (within _ON of 0) and their term in the Lagrangian
+    r_b = np.zeros(0) if pb.bounds is None else np.array(pb.bounds.residuals(pb.bounds.values(C)))
+    lam_b = lam[m : m + held]
+    merit_0 = f + float(lam_b @ r_b)
+    slope -= float(lam_b @ r_b)  # along αd the bounds' rows go to (1 − α) r_b
+    if curved:  # every control point's hand position and its linear change along d
+        hand, J = pb.control_point_fk()(C.T)
+        hand = hand.reshape(len(C), 3)
+        J = J.reshape(len(C), n, 3).transpose(0, 2, 1)
+        moved = np.einsum("kij,kj->ki", J, spline.control_points(d_c.reshape(P, n), np.zeros(n), np.zeros(n)))
     alpha = 1.0
     while alpha > 1e-8:
         s_try = s.copy()
         s_try[free_idx] += alpha * d_s
         c_try = c_vars + alpha * d_c.reshape(P, n)
+        if curved:  # the self-motion of αd kept, the hand positions brought to their linearization's
+            Q = _nearest_ik(pb, hand + alpha * moved, spline.control_points(c_try, pb.q0, pb.q_end))
+            if Q is not None:
+                c_try = spline.variables(Q)
         X = kkt.X
         if working is not None:
             pb.bounds.active = list(working)  # type: ignore[union-attr]  # working is None without bounds
@@ -1319,12 +1361,14 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
                     X = np.hstack([X, cho_solve_banded((kkt.factor, True), added.T, check_finite=False)])
                     carried = g_try.size - m - len(working)
                 else:
-                    merit = pb.cost(C_try) + float(lam[:m] @ g_try[:m])
-                    if merit <= f + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
+                    merit = pb.cost(C_try) + float(lam[:m] @ g_try[:m]) + float(lam_b @ g_try[m : m + held])
+                    if merit <= merit_0 + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
                         return C_try, s_try, alpha
                     break
             A_try = np.vstack([r.A for r in rows_try])
-            target = np.r_[g_try[:m], np.zeros(g_try.size - m - carried), g_try[g_try.size - carried :]]
+            target = np.r_[
+                g_try[:m], g_try[m : m + held] - (1.0 - alpha) * r_b, g_try[g_try.size - carried :]
+            ]
             try:
                 c_try = c_try - (X @ np.linalg.solve(A_try @ X, target)).reshape(P, n)
             except np.linalg.LinAlgError:  # dependent rows at the trial point: a shorter step
