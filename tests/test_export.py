@@ -440,6 +440,16 @@ def test_cli_export_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     assert not (tmp_path / "m.yaml").exists()
 
 
+def test_a_file_name_without_extension_is_named_and_a_bare_extension_is_its_format(tmp_path, armar_min_jerk):
+    """OUT "m" (held out: "unknown export file type ''") is refused by name; OUT ".yaml" is YAML."""
+    with pytest.raises(pl.InvalidInput, match=r"the export file has no extension: end it with one of \.yaml"):
+        export.write(armar_min_jerk, tmp_path / "m")
+    assert list(tmp_path.iterdir()) == []
+    chosen = export.write(armar_min_jerk, tmp_path / ".yaml")
+    assert (tmp_path / ".yaml").read_text().startswith("joint_names:")
+    assert len(chosen) >= 2
+
+
 def test_cli_export_into_a_folder_says_so(tmp_path, capsys, armar_min_jerk):
     """OUT a folder (held out: "unknown export file type ''"): one line that says it is a folder."""
     from planner.cli import main

@@ -191,9 +191,14 @@ def write(traj: Trajectory, path, *, joint_names=None, rate=None, tol=DEFAULT_TO
         that refuses the write (the target is then left as it was), or a bad argument.
     """
     path = as_path(path, "path")
-    ext = os.path.splitext(path)[1].lower()
+    name = os.path.basename(path).lower()
+    # a name that is only an extension (".yaml") has no extension to splitext: it is that format
+    ext = name if name in FORMATS else os.path.splitext(name)[1]
     if os.path.isdir(path):
         raise InvalidInput(f"{path}: is a folder; give the export file (ending {', '.join(FORMATS)})")
+    if not ext:
+        ends = ", ".join(FORMATS)
+        raise InvalidInput(f"{path}: the export file has no extension: end it with one of {ends}")
     if ext not in FORMATS:
         raise InvalidInput(f"unknown export file type {ext!r}: use one of {', '.join(FORMATS)}")
     names = _names(traj, joint_names)
