@@ -438,7 +438,12 @@ def _as_float(value, name: str, want: str) -> np.ndarray:
     elif raw.dtype.kind not in "fiu":
         _fail(name, expected, value)
     try:
-        arr = np.array(raw, dtype=float)
+        with np.errstate(over="raise"):  # a long double or Python int beyond float range
+            arr = np.array(raw, dtype=float)
+    except FloatingPointError:
+        raise InvalidInput(
+            f"{name}: expected numbers within float range (±1.8e308), got {show(value)} with one beyond it"
+        ) from None
     except (TypeError, ValueError, OverflowError):
         _fail(name, expected, value)
     return arr

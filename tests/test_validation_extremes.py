@@ -453,3 +453,50 @@ def test_entry_points_name_entries_that_are_not_real_numbers(armar, tmp_path):
         pl.Trajectory.load(path)
     assert str(path) in str(err.value) and "qd: " in str(err.value), str(err.value)
     assert "got an array of texts of shape (11, 7)" in str(err.value), str(err.value)
+
+
+# -- dtypes wider or narrower than float64 --------------------------------------------------------
+@settings(max_examples=150, deadline=None)
+@given(
+    value=_arrays,
+    check=st.sampled_from(sorted(CHECKS)),
+    dtype=st.sampled_from(["f2", "f4", "g", ">f8", "i8", "u1"]),
+)
+def test_another_float_or_integer_dtype_gets_the_answer_of_its_float64_cast(value, check, dtype):
+    """float16 / float32 / long double / integer arrays: the answer the float64 cast of their entries gets.
+
+    The truth: the same check on ``other.astype(float)``, made here (the entries each dtype holds).
+    """
+    with np.errstate(over="ignore", invalid="ignore"):  # a float16 cast of 1e308 holds inf: the truth says so
+        try:
+            other = value.astype(dtype)
+        except (OverflowError, ValueError):
+            return
+    fn = CHECKS[check]
+    with np.errstate(over="raise", invalid="raise", divide="raise"):
+        truth, refusal = outcome(fn, other.astype(float))
+        got, why = outcome(fn, other)
+    assert (why is None) == (refusal is None) and (why is None or why[0] is refusal[0]), (why, refusal)
+    if why is None:
+        assert type(got) is np.ndarray and got.dtype == np.float64
+        np.testing.assert_array_equal(got, truth)
+
+
+@pytest.mark.parametrize("check", sorted(CHECKS))
+def test_a_long_double_beyond_float_range_is_refused_by_name(check):
+    """A long double entry of 1e400 (finite in its dtype, beyond float64's ±1.8e308).
+
+    Held out (round four): the cast to float raised NumPy's RuntimeWarning "overflow encountered in
+    cast" (an exception under ``-W error``) on every array check, before the entry was refused as inf.
+    """
+    if np.finfo(np.longdouble).max <= np.finfo(float).max:
+        pytest.skip("long double is float64 on this platform")
+    wide = np.longdouble
+    value = np.eye(4).astype(wide) if check == "as_pose" else np.full((1, 3), 0.5, dtype=wide)
+    if check in ("as_vector", "as_rates", "as_bounds", "as_target", "as_times"):
+        value = value[0]
+    value.flat[1 if check != "as_pose" else 3] = np.longdouble("1e400")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(pl.InvalidInput, match=r"within float range \(±1\.8e308\), got an array of shape"):
+            CHECKS[check](value)
