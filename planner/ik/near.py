@@ -103,6 +103,7 @@ _STARTS = 8  # ... and of those the nearest this many descended
 _BENDS = 6  # elbow angles across the stretched elbow's band that seed it there
 _WIDEN_GAIN = 32.0  # the widened ideal arm's ranges: this times the deviation more at each end ...
 _WIDEN_CAP = 0.05  # rad ... up to this
+_SPLIT_SLACK = 1e-6  # rad: a re-split's q1 + q3 this far from the row's (clipped into both ranges)
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
 _PIN = 0.3  # rad: an aligned-corner seed's odd joints this near a limit are also tried on it (_pinned)
@@ -473,8 +474,8 @@ class NearIK:
         for q in np.atleast_2d(Q):
             if not np.all(np.isfinite(q)):
                 continue
-            p, _ = self._polisher.polish(T, q, hold=self._hold if hold else None)
-            if not self._passes(T, p[None])[0]:
+            p, good = self._polish_row(T, q, hold=hold)
+            if not good:
                 continue
             lo, hi = bisect.bisect_left(keys, p[0] - _SAME), bisect.bisect_right(keys, p[0] + _SAME)
             if all(np.abs(p - out[order[i]]).max() > _SAME for i in range(lo, hi)):
@@ -483,6 +484,68 @@ class NearIK:
                 order.insert(k, len(out))
                 out.append(p)
         return np.array(out).reshape(-1, 7)
+
+    def _held_mask(self) -> np.ndarray | None:
+        if self._hold is None:
+            return None
+        mask = np.zeros(7, dtype=bool)
+        mask[self._hold] = True
+        return mask
+
+    def _polish_row(self, T: np.ndarray, q: np.ndarray, *, hold: bool = True) -> tuple[np.ndarray, bool]:
+        """Return a row q (7,) polished on the arm and whether it passes the check.
+
+        Newton first (the parameter joint held with ``hold``); where it stalls short of the
+        pose, the undamped Gauss–Newton of :meth:`Polisher.finish` from there, the parameter
+        still held. Near a singular configuration of the six other joints (the Panda's shoulder,
+        q2 within ~1e-7 of 0 on an arm 1e-8 off its structure: σ_min(J) ~ |q2|) Newton's
+        damping λ ≥ 1e-12 shrinks the step along the near-null direction by σ²/(σ² + λ) and the
+        polish stops at ‖e‖ ~ 1e-9, though a solution lies one undamped step away. Where that
+        fails too at the Panda's shoulder, the row re-split (:meth:`_resplit`).
+        """
+        held = self._hold if hold else None
+        p, err = self._polisher.polish(T, q, hold=held)
+        if self._passes(T, p[None])[0]:
+            return p, True
+        if not err <= _STALLED:
+            return p, False
+        mask = self._held_mask() if hold else None
+        p, _ = self._polisher.finish(T, p, held=mask)
+        if self._passes(T, p[None])[0]:
+            return p, True
+        root = self._resplit(T, q, mask)
+        return (p, False) if root is None else (root, True)
+
+    def _resplit(self, T: np.ndarray, q: np.ndarray, mask: np.ndarray | None) -> np.ndarray | None:
+        """Return the Panda row q (7,) at its shoulder singularity re-split and finished, or None.
+
+        With q2 within :data:`_ALIGNED_BAND` of 0 the ideal arm fixes only σ = q1 + q3 there
+        (modulo 2π: it returns one of σ, σ ± 2π); the real arm, its axes 1 and 3 off by δ,
+        isolated splits, where the error ~ δ |sin(q1 − q1*)| along the splits is too flat for
+        Gauss–Newton to cross. The splits (q1, σ' − q1) for σ' in {σ, σ ± 2π} and q1 on a grid
+        of :data:`_GRID` values over its range and where q1 or q3 is on a limit (clipped into
+        both ranges; nearest q's q1 first) are finished, q7 held: the first that passes. (With
+        6-decimal constants, δ = 6.5e-7, the circle breaks into several roots, e.g. 0.2 rad
+        apart: this finds one of them, not all.)
+        """
+        if self.structure != "panda" or mask is None or abs(math.sin(q[1])) > _ALIGNED_BAND:
+            return None
+        lo, hi = self.lower, self.upper
+        splits = []
+        for total in q[0] + q[2] + np.array([0.0, -2.0 * math.pi, 2.0 * math.pi]):
+            firsts = np.concatenate([np.linspace(lo[0], hi[0], _GRID), [total - hi[2], total - lo[2]]])
+            for first in firsts:
+                q1 = min(max(first, lo[0]), hi[0])
+                q3 = min(max(total - q1, lo[2]), hi[2])
+                if abs(q1 + q3 - total) <= _SPLIT_SLACK:  # (a sum at the corner of both limits: clipped)
+                    splits.append((abs(q1 - q[0]) + abs(total - q[0] - q[2]), q1, q3))
+        for _gap, q1, q3 in sorted(splits):
+            x = q.copy()
+            x[0], x[2] = q1, q3
+            p, _ = self._polisher.finish(T, x, held=mask)
+            if self._passes(T, p[None])[0]:
+                return p
+        return None
 
     def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights) -> np.ndarray:
         """Return the numeric IK's answer from q_ref, polished and checked.
@@ -533,7 +596,16 @@ class NearIK:
         the minimum-norm Newton from the ideal row), kept when they pass the check.
         """
         T = _pose(T)
-        return self._polished(T, self.ideal.solve(T, t))
+        rows = self.ideal.solve(T, t)
+        out = self._polished(T, rows)
+        wide = self._widened() if len(out) < len(rows) or not len(rows) else None
+        if wide is not None:  # a row next to a limit whose ideal counterpart lies beyond it
+            try:
+                more = np.clip(wide.solve(T, t), self.lower, self.upper)
+            except (InvalidInput, SolverError):
+                more = np.zeros((0, 7))
+            out = self._polished(T, np.concatenate([out, more])) if len(more) else out
+        return out
 
     def solve_batch(self, Ts, ts) -> tuple[np.ndarray, np.ndarray]:
         """Vectorized :meth:`solve`: Ts (N, 4, 4), ts (N,) → q (N, B, 7) (NaN where not ok), ok (N, B)."""
@@ -542,10 +614,16 @@ class NearIK:
         q, ok = self.ideal.solve_batch(Ts, ts)
         q, ok = np.array(q, dtype=float), np.array(ok, dtype=bool)
         for i, b in zip(*np.nonzero(ok), strict=True):
-            p, _ = self._polisher.polish(Ts[i], q[i, b], hold=self._hold)
-            good = bool(self._passes(Ts[i], p[None])[0])
+            p, good = self._polish_row(Ts[i], q[i, b])
             ok[i, b] = good
             q[i, b] = p if good else np.nan
+        wide = None if ok.all() else self._widened()
+        if wide is not None:  # rows next to a limit whose ideal counterparts lie beyond it (as solve)
+            qw, okw = wide.solve_batch(Ts, ts)
+            for i, b in zip(*np.nonzero(np.asarray(okw, dtype=bool) & ~ok), strict=True):
+                p, good = self._polish_row(Ts[i], np.clip(qw[i, b], self.lower, self.upper))
+                if good:
+                    ok[i, b], q[i, b] = True, p
         q[~ok] = np.nan
         return q, ok
 
