@@ -33,7 +33,14 @@ when stopped by a signal, as a shell reports it: 130 (SIGINT, Ctrl-C), 143 (SIGT
 
 from __future__ import annotations
 
-import argparse
+if __name__ == "__main__":  # python -m planner.cli: the stop signals handled before anything loads
+    from planner._entry import install as _install_stop_handlers
+    from planner._threads import default_one_blas_thread as _one_blas_thread
+
+    _install_stop_handlers()
+    _one_blas_thread()
+
+import argparse  # noqa: E402 (after the stop handlers of python -m planner.cli)
 import contextlib
 import io
 import json

@@ -141,3 +141,32 @@ def test_python_m_planner_cli_ignores_a_stop_signal_after_its_command_returned(s
     )
     assert run.returncode == 0 and run.stderr == "", (run.returncode, run.stderr)
     assert run.stdout.startswith("planner ")
+
+
+@pytest.mark.parametrize("module", ["argparse", "json", "numpy"])
+@pytest.mark.parametrize("signum", STOP_SIGNALS, ids=[signal.Signals(s).name for s in STOP_SIGNALS])
+def test_python_m_planner_cli_stopped_while_it_imports(signum, module):
+    """A stop signal while ``python -m planner.cli`` imports its modules: the command's line and code.
+
+    The signal is sent by an import hook the moment ``module`` is first imported on the way to the
+    command (after ``import planner``, which loads only the error classes). Held out (round
+    four): ``planner/cli.py`` run as ``__main__`` imported NumPy (0.1–0.3 s) before its last
+    line installed the handlers: a SIGINT then printed a KeyboardInterrupt traceback (status
+    −2), a SIGTERM or SIGHUP killed it silently (−15, −1).
+    """
+    run = _python(
+        "import os, runpy, sys\n"
+        "class Hook:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        f"        if name == {module!r}:\n"
+        "            sys.meta_path.remove(self)\n"
+        f"            os.kill(os.getpid(), {int(signum)})\n"
+        "        return None\n"
+        f"sys.modules.pop({module!r}, None)\n"
+        "sys.meta_path.insert(0, Hook())\n"
+        "sys.argv = ['planner.cli', 'list']\n"
+        "runpy.run_module('planner.cli', run_name='__main__', alter_sys=True)\n"
+    )
+    assert run.returncode == 128 + signum, (run.returncode, run.stderr[-2000:])
+    assert run.stdout == ""
+    assert run.stderr == interrupted_line(signum) + "\n"
