@@ -761,7 +761,20 @@ class _Interrupts:
                 break
         return self
 
+    def _remember(self, signum, frame):
+        if self.signum is None:
+            self.signum = signum
+
     def __exit__(self, *exc):
+        """Put the previous handlers back; a stop signal meanwhile is remembered, not raised.
+
+        A SIGTERM or SIGHUP whose SIGINT (raised by :meth:`_handler`) is still pending, or one
+        that arrives now, is handled by :meth:`_remember` (``signal.signal`` runs the pending
+        handlers), never by the restored handler: that SIGINT used to end the command with the
+        SIGINT's line and 130 instead of its own (129, 143), or escape as a KeyboardInterrupt.
+        """
+        for signum in self.previous:
+            signal.signal(signum, self._remember)
         for signum, previous in self.previous.items():
             signal.signal(signum, previous)
         return False
@@ -799,23 +812,28 @@ def _execute(args) -> tuple[int, str, str | None]:
     """Run the command quietly: (exit code, text for stdout, one line for stderr or None)."""
     dup = _terminal_stream()
     term = dup or sys.stderr
+    interrupts = _Interrupts()
     try:
-        with _Interrupts() as interrupts:
+        with interrupts:
             try:
                 with _quiet():
                     code, text = args.func(args, term)
-                return code, text, None
+                outcome: tuple[int, str, str | None] = (code, text, None)
             except KeyboardInterrupt:
                 return interrupts.report()
             except _Unmet as exc:
-                return 1, exc.text, f"planner: {_one_line(exc)}"
+                outcome = 1, exc.text, f"planner: {_one_line(exc)}"
             except Exception as exc:
                 if interrupts.seen:  # a solver's failure status from the interrupt: an interrupt
                     return interrupts.report()
-                return _failure(exc)
+                outcome = _failure(exc)
+    except KeyboardInterrupt:  # a signal as the handlers were put back (before __exit__ took it)
+        return interrupts.report()
     finally:
         if dup is not None:
             dup.close()
+    # a signal that arrived while the handlers were put back: the command was stopped
+    return interrupts.report() if interrupts.seen else outcome
 
 
 def _failure(exc: Exception) -> tuple[int, str, str]:

@@ -8,6 +8,7 @@ Never a mixed output set (the previous set intact, or the complete new one).
 
 from __future__ import annotations
 
+import argparse
 import os
 import select
 import shutil
@@ -340,3 +341,50 @@ def test_without_file_locks_no_staging_folder_is_called_stale(tmp_path, monkeypa
     mine.abort()
     other.abort()
     assert sorted(os.listdir(out)) == ["x.lock"]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT], ids=lambda s: s.name)
+@pytest.mark.parametrize("when", ["exit", "restore"])
+def test_a_signal_as_the_handlers_are_put_back_is_the_commands_interrupt(monkeypatch, sig, when):
+    """A stop signal at the end of a command, while its handlers are put back: its line and 128 + its number.
+
+    ``when``: as ``_Interrupts.__exit__`` starts, or between two of its ``signal.signal`` calls.
+    Held out (round four): ``planner export`` stopped by SIGHUP ended with "planner: interrupted"
+    and 130 (the SIGINT that the SIGHUP handler raises reached the restored handler), and a
+    KeyboardInterrupt could escape the command (status −2).
+    """
+    from planner import cli
+
+    original_exit, original_signal = cli._Interrupts.__exit__, cli.signal.signal
+    sent = []
+
+    def send_once():
+        if not sent:
+            sent.append(sig)
+            os.kill(os.getpid(), sig)
+
+    def exiting(self, *exc):
+        if when == "exit":
+            send_once()
+        return original_exit(self, *exc)
+
+    def setting(signum, handler):
+        previous = original_signal(signum, handler)
+        ours = isinstance(getattr(handler, "__self__", None), cli._Interrupts)
+        if when == "restore" and signum == signal.SIGINT and not ours:
+            send_once()  # SIGINT's handler just put back, SIGTERM's and SIGHUP's not yet
+        return previous
+
+    monkeypatch.setattr(cli._Interrupts, "__exit__", exiting)
+    monkeypatch.setattr(cli.signal, "signal", setting)
+    args = argparse.Namespace(func=lambda args, term: (0, "done"))
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    try:
+        outcome = cli._execute(args)
+    except KeyboardInterrupt:
+        outcome = ("a KeyboardInterrupt escaped the command",)
+    finally:
+        for s, h in saved.items():
+            original_signal(s, h)
+    assert sent == [sig]
+    assert outcome == (128 + sig, "", _line(sig))
