@@ -362,7 +362,8 @@ def check_reach(traj, c):
     check_trajectory(traj, ctrl.arm)
     steps = c.kwargs.get("steps", 600)
     assert 1 <= len(traj) <= steps + 1
-    np.testing.assert_allclose(traj.q[0], c.args[1], atol=0, rtol=0)
+    # (q0 as the float array the call took it for: an object array of numbers is accepted)
+    np.testing.assert_allclose(traj.q[0], np.asarray(c.args[1], dtype=float), atol=0, rtol=0)
 
 
 def check_number(value, c):
