@@ -8,7 +8,9 @@ q7)`` was empty on 8 of 60 poses (12 of 60 with 6 decimals) whose own q7 holds a
 * Newton's damping (λ ≥ 1e-12) against σ_min(J) ~ |q2| left the polish at ‖e‖ ~ 1e-9;
 * at q2 = 0 the ideal arm fixes only q1 + q3 (one of its values modulo 2π), the real arm one
   split of it, which no Gauss–Newton from another split reaches;
-* a joint on its limit (q4 = −0.0698) has its ideal counterpart just beyond it: no ideal row.
+* a joint on its limit (q4 = −0.0698) has its ideal counterpart just beyond it: no ideal row;
+* the real arm's pair of shoulder roots (q2 = ±1e-7) can map onto the ideal arm just beyond
+  the fold where the pair meets: no ideal row at q7, both 1e-9 beside it.
 
 Truths: the configuration q a pose came from (a solution at its own q7: some answer row is q),
 the arm's own Pinocchio FK for every row (1e-12, the NearIK promise) and its limits.
@@ -112,15 +114,16 @@ def test_the_held_out_misses(arms, digits, q):
 
 @st.composite
 def shoulder_seeds(draw):
-    """(digits, q): q2 at 0 or within 1e-12 … 1e-7 of it, sometimes q6 too; the others off their limits.
+    """(digits, q): q2 at 0 or within 1e-12 … 1e-7 of it, sometimes q6 too, sometimes a joint on a limit.
 
-    8 decimals, and the other joints 1 % of their range off the limits. Not fixed: with a joint on
-    its limit there (q5 on its lower limit, q2 = 0, 8 decimals; q2 = −1e-7, 6 decimals) the seed's
-    branch can be missing, only the other branch's rows returned (the held-out misses above with
-    q3 or q4 on a limit are found).
+    The other joints 1 % of their range off the limits but the one drawn on a limit (q5 on its
+    lower limit at q2 = 0 had the seed's branch only on the widened ideal arm, while the ideal
+    arm had the other branch's two rows: solve missed it).
     """
-    digits = 8
+    digits = draw(st.sampled_from([6, 8]))
     u = np.array(draw(st.lists(st.floats(0.01, 0.99), min_size=7, max_size=7)))
+    if draw(st.booleans()):
+        u[draw(st.sampled_from([0, 2, 3, 4, 5, 6]))] = draw(st.sampled_from([0.0, 1.0]))
 
     def near_zero():
         if draw(st.booleans()):
@@ -133,7 +136,7 @@ def shoulder_seeds(draw):
 @settings(
     derandomize=True,
     deadline=None,
-    max_examples=40,
+    max_examples=80,
     suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 @given(case=shoulder_seeds())

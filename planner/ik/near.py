@@ -103,6 +103,9 @@ _STARTS = 8  # ... and of those the nearest this many descended
 _BENDS = 6  # elbow angles across the stretched elbow's band that seed it there
 _WIDEN_GAIN = 32.0  # the widened ideal arm's ranges: this times the deviation more at each end ...
 _WIDEN_CAP = 0.05  # rad ... up to this
+_FOLD_STEP = 1e-9  # rad: solve also asks the ideal arm this far beside t (at least) ...
+_FOLD_GAIN = 100.0  # ... or this times the deviation, for the rows of a fold (_across_fold)
+_FOLD_SAME = 1e-4  # rad: a row beside t this close to one at t is that one
 _SPLIT_SLACK = 1e-6  # rad: a re-split's q1 + q3 this far from the row's (clipped into both ranges)
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
@@ -597,15 +600,49 @@ class NearIK:
         """
         T = _pose(T)
         rows = self.ideal.solve(T, t)
+        rows = np.concatenate([rows, self._across_fold(T, t, rows)])
         out = self._polished(T, rows)
-        wide = self._widened() if len(out) < len(rows) or not len(rows) else None
-        if wide is not None:  # a row next to a limit whose ideal counterpart lies beyond it
+        wide = self._widened()
+        if wide is not None:  # rows next to a limit whose ideal counterparts lie just beyond it
             try:
                 more = np.clip(wide.solve(T, t), self.lower, self.upper)
             except (InvalidInput, SolverError):
                 more = np.zeros((0, 7))
+            if len(rows) and len(more):  # those the ideal arm has too were polished already
+                gap = np.abs(more[:, None, :] - rows[None, :, :]).max(axis=2).min(axis=1)
+                more = more[gap > _SAME]
             out = self._polished(T, np.concatenate([out, more])) if len(more) else out
         return out
+
+    def _across_fold(self, T: np.ndarray, t, rows: np.ndarray) -> np.ndarray:
+        """Return the ideal arm's rows just beside t that it has not at t, the parameter set to t: (k, 7).
+
+        Where two branches meet (the Panda's shoulder: q2 = ±√(…) → 0), the real arm's
+        pair of roots at t (q2 ~ 1e-7) can map onto the ideal arm just beyond the fold, where
+        its closed form has no row at t but has both at t ± ε (ε = max(1e-9, 100 δ): on the
+        8-decimal Panda the pair reappears 1e-9 from t). Those rows, with the parameter joint
+        put back at t, seed the polish. Only where a side has more rows than t; none for the
+        SRS arm angle (not a joint).
+        """
+        if self._hold is None:
+            return np.zeros((0, 7))
+        eps = max(_FOLD_STEP, _FOLD_GAIN * self.deviation)
+        value = float(t)
+        for side in (value - eps, value + eps):
+            if not self.lower[self._hold] <= side <= self.upper[self._hold]:
+                continue
+            try:
+                beside = self.ideal.solve(T, side)
+            except (InvalidInput, SolverError):
+                continue
+            if len(beside) > len(rows):
+                beside = np.array(beside, dtype=float)
+                beside[:, self._hold] = value
+                if len(rows):
+                    gap = np.abs(beside[:, None, :] - rows[None, :, :]).max(axis=2).min(axis=1)
+                    beside = beside[gap > _FOLD_SAME]
+                return beside
+        return np.zeros((0, 7))
 
     def solve_batch(self, Ts, ts) -> tuple[np.ndarray, np.ndarray]:
         """Vectorized :meth:`solve`: Ts (N, 4, 4), ts (N,) → q (N, B, 7) (NaN where not ok), ok (N, B)."""
@@ -617,11 +654,22 @@ class NearIK:
             p, good = self._polish_row(Ts[i], q[i, b])
             ok[i, b] = good
             q[i, b] = p if good else np.nan
-        wide = None if ok.all() else self._widened()
-        if wide is not None:  # rows next to a limit whose ideal counterparts lie beyond it (as solve)
-            qw, okw = wide.solve_batch(Ts, ts)
-            for i, b in zip(*np.nonzero(np.asarray(okw, dtype=bool) & ~ok), strict=True):
-                p, good = self._polish_row(Ts[i], np.clip(qw[i, b], self.lower, self.upper))
+        # the slots still empty, as solve fills them: the widened ideal arm's rows (next to a limit)
+        # and the ideal arm's just beside t (across a fold, _across_fold), the parameter put at t
+        sources = [] if ok.all() else [(self._widened(), ts)]
+        if self._hold is not None and not ok.all():
+            eps = max(_FOLD_STEP, _FOLD_GAIN * self.deviation)
+            lo, hi = self.lower[self._hold], self.upper[self._hold]
+            sources += [(self.ideal, np.clip(ts - eps, lo, hi)), (self.ideal, np.clip(ts + eps, lo, hi))]
+        for solver, at in sources:
+            if solver is None or ok.all():
+                continue
+            qs, oks = solver.solve_batch(Ts, at)
+            for i, b in zip(*np.nonzero(np.asarray(oks, dtype=bool) & ~ok), strict=True):
+                x = np.clip(qs[i, b], self.lower, self.upper)
+                if self._hold is not None:
+                    x[self._hold] = ts[i]
+                p, good = self._polish_row(Ts[i], x)
                 if good:
                     ok[i, b], q[i, b] = True, p
         q[~ok] = np.nan
