@@ -52,6 +52,13 @@ def arms(tmp_path_factory):
         ik = analytic(arm)
         assert isinstance(ik, NearIK) and ik.structure == "panda" and 1e-10 < ik.deviation < 1e-5
         out[digits] = (arm, ik)
+    # pybullet's limits (q4's upper limit 0) on the 8-decimal text
+    old = 'lower="-3.0718" upper="-0.0698"'
+    path = folder / "panda_8_q4_zero.urdf"
+    path.write_text(_rounded(text, 8).replace(old, 'lower="-3.0718" upper="0.0"'))
+    arm = pl.robots.from_urdf(str(path), tip="panda_link8")
+    assert arm.upper[3] == 0.0
+    out["q4_zero"] = (arm, analytic(arm))
     return out
 
 
@@ -148,3 +155,34 @@ def test_solve_at_the_seeds_q7_near_the_shoulder_singularity(arms, case):
     if q6 is not None:
         q[5] = min(max(q6, arm.lower[5]), arm.upper[5])
     _check(arm, ik, q)
+
+
+#: q4 = 0 on its upper limit (the joint-5 axis through the shoulder), 8 decimals
+THROUGH_SHOULDER = [
+    [2.070621737886055, -1.6775363159793049, -0.2011836874740376, 0.0, -0.14494107885873087,
+     2.47425736750876, -1.7080706314128826],
+    [0.0010739677324678176, -1.719239915767788, -2.166512280651213, 0.0, -1.6132064781814062,
+     3.550072909957199, -0.9302816801687019],
+    [-2.797072738053899, 0.19970907397119997, -1.1736433182013364, 0.0, 1.0794302205861364,
+     0.5111511448785221, 2.260841761855541],
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("q", THROUGH_SHOULDER)
+def test_through_the_shoulder_on_its_limit(arms, q):
+    """q4 = 0 on pybullet's upper limit, 8 decimals: solve(fk(q), q7) was empty (4 of 60 held out).
+
+    The ideal arm's feasible q7 near q's is a 4e-10-wide interval 2e-10 from it (an isolated
+    feasible point on the exact arm): its rows there, with q7 put back, seed the polish. Not
+    fixed: q4 = −2.5e-9 (q2 = 1.41, q6 = 0.08), still empty.
+    """
+    arm, ik = arms["q4_zero"]
+    q = np.array(q)
+    T = arm.fk(q)
+    rows = ik.solve(T, q[6])
+    assert len(rows)
+    for r in rows:
+        assert _error(arm, r, T) <= 1e-11 and np.all(r >= arm.lower) and np.all(r <= arm.upper)
+        assert r[6] == q[6]
+    Q, ok = ik.solve_batch(T[None], np.array([q[6]]))
+    assert ok.any() and all(_error(arm, r, T) <= 1e-11 for r in Q[0][ok[0]])

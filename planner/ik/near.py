@@ -105,6 +105,8 @@ _WIDEN_GAIN = 32.0  # the widened ideal arm's ranges: this times the deviation m
 _WIDEN_CAP = 0.05  # rad ... up to this
 _FOLD_STEP = 1e-9  # rad: solve also asks the ideal arm this far beside t (at least) ...
 _FOLD_GAIN = 100.0  # ... or this times the deviation, for the rows of a fold (_across_fold)
+_FEASIBLE_REACH = 1e-6  # rad: with no ideal row at or beside t, the nearest feasible t this far ...
+_FEASIBLE_GAIN = 1000.0  # ... or this times the deviation seeds solve (_nearest_feasible)
 _FOLD_SAME = 1e-4  # rad: a row beside t this close to one at t is that one
 _SPLIT_SLACK = 1e-6  # rad: a re-split's q1 + q3 this far from the row's (clipped into both ranges)
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
@@ -622,7 +624,8 @@ class NearIK:
         its closed form has no row at t but has both at t ± ε (ε = max(1e-9, 100 δ): on the
         8-decimal Panda the pair reappears 1e-9 from t). Those rows, with the parameter joint
         put back at t, seed the polish. Only where a side has more rows than t; none for the
-        SRS arm angle (not a joint).
+        SRS arm angle (not a joint). With no row at t or beside it, those at the ideal arm's
+        nearest feasible parameter (:meth:`_nearest_feasible`).
         """
         if self._hold is None:
             return np.zeros((0, 7))
@@ -642,7 +645,38 @@ class NearIK:
                     gap = np.abs(beside[:, None, :] - rows[None, :, :]).max(axis=2).min(axis=1)
                     beside = beside[gap > _FOLD_SAME]
                 return beside
-        return np.zeros((0, 7))
+        return self._nearest_feasible(T, value) if not len(rows) else np.zeros((0, 7))
+
+    def _nearest_feasible(self, T: np.ndarray, t: float) -> np.ndarray:
+        """Return the ideal arm's rows at its feasible parameter nearest t, the parameter set to t: (k, 7).
+
+        Where the ideal arm has no row at or beside t (:meth:`_feasible_near`); else none.
+        """
+        near = self._feasible_near(T, t)
+        if near is None:
+            return np.zeros((0, 7))
+        try:
+            rows = np.array(self.ideal.solve(T, near), dtype=float).reshape(-1, 7)
+        except (InvalidInput, SolverError):
+            return np.zeros((0, 7))
+        rows[:, self._hold] = t
+        return rows
+
+    def _feasible_near(self, T: np.ndarray, t: float) -> float | None:
+        """Return the ideal arm's feasible parameter nearest t within max(1e-6, 1000 δ) of it, or None.
+
+        E.g. on a Panda whose q4 upper limit is 0, at q4 = 0 the ideal arm's feasible set near
+        the real arm's q7 can be a 4e-10-wide interval 2e-10 from it.
+        """
+        try:
+            ivs = self.ideal.intervals(T)
+        except (InvalidInput, SolverError):
+            return None
+        ends = [min(max(t, lo), hi) for lo, hi in ivs]
+        if not ends:
+            return None
+        nearest = min(ends, key=lambda x: abs(x - t))
+        return nearest if abs(nearest - t) <= max(_FEASIBLE_REACH, _FEASIBLE_GAIN * self.deviation) else None
 
     def solve_batch(self, Ts, ts) -> tuple[np.ndarray, np.ndarray]:
         """Vectorized :meth:`solve`: Ts (N, 4, 4), ts (N,) → q (N, B, 7) (NaN where not ok), ok (N, B)."""
@@ -661,6 +695,13 @@ class NearIK:
             eps = max(_FOLD_STEP, _FOLD_GAIN * self.deviation)
             lo, hi = self.lower[self._hold], self.upper[self._hold]
             sources += [(self.ideal, np.clip(ts - eps, lo, hi)), (self.ideal, np.clip(ts + eps, lo, hi))]
+        if self._hold is not None and not ok.any(axis=1).all():
+            # with no slot at all: the ideal arm's nearest feasible parameter (as solve)
+            at = np.array(ts, dtype=float)
+            for i in np.flatnonzero(~ok.any(axis=1)):
+                near = self._feasible_near(Ts[i], float(ts[i]))
+                at[i] = ts[i] if near is None else near
+            sources.append((self.ideal, at))
         for solver, at in sources:
             if solver is None or ok.all():
                 continue
