@@ -406,10 +406,17 @@ class OutputSet:
         self._remove_created()
 
     def _remove_stage(self) -> None:
-        shutil.rmtree(self.stage, ignore_errors=True)
-        if self._lock is not None:
-            os.close(self._lock)
-            self._lock = None
+        """Delete the staging folder and release its lock, with the stop signals held back.
+
+        A second signal (SIGTERM 50 ms after Ctrl-C: a supervisor's stop) used to cut the
+        removal short, leaving the staging folder for the next run to clean up; it is
+        delivered once the folder is gone (:func:`_signals_held`).
+        """
+        with _signals_held():
+            shutil.rmtree(self.stage, ignore_errors=True)
+            if self._lock is not None:
+                os.close(self._lock)
+                self._lock = None
 
     def _remove_created(self) -> None:
         for d in reversed(self.created):

@@ -180,3 +180,38 @@ def test_a_signal_pending_as_the_hold_starts_or_ends_leaves_no_mask_or_handler_b
         out.abort()
     assert _state() == before
     assert _contents(tmp_path) in (dict.fromkeys(NAMES, "old\n"), dict.fromkeys(NAMES, "new\n"))
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=lambda s: s.name)
+@pytest.mark.parametrize("how", ["abort", "commit"])
+def test_a_second_signal_during_the_cleanup_leaves_no_staging_folder(tmp_path, monkeypatch, signum, how):
+    """A signal as the staging folder is being removed: delivered after, the folder gone, its lock released.
+
+    Held out (round four): ``planner run`` sent SIGINT then SIGTERM 50 ms later exited 130 with
+    its staging folder left in ``--out`` (the second signal's KeyboardInterrupt cut the removal
+    short). The signal is sent here from the removal itself.
+    """
+    out = _staged(tmp_path)
+    rmtree = _atomic.shutil.rmtree
+    sent = []
+
+    def rmtree_after_a_signal(path, *args, **kwargs):
+        if not sent:
+            sent.append(signum)
+            os.kill(os.getpid(), signum)
+        return rmtree(path, *args, **kwargs)
+
+    def handler(received, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signum, handler)
+    monkeypatch.setattr(_atomic.shutil, "rmtree", rmtree_after_a_signal)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            out.abort() if how == "abort" else out.commit(NAMES)
+    finally:
+        signal.signal(signum, previous)
+    assert sent == [signum]
+    assert not os.path.exists(out.stage) and out._lock is None
+    assert sorted(os.listdir(tmp_path)) == NAMES
+    assert _contents(tmp_path) == dict.fromkeys(NAMES, "old\n" if how == "abort" else "new\n")
