@@ -103,6 +103,12 @@ _STARTS = 8  # ... and of those the nearest this many descended
 _BENDS = 6  # elbow angles across the stretched elbow's band that seed it there
 _WIDEN_GAIN = 32.0  # the widened ideal arm's ranges: this times the deviation more at each end ...
 _WIDEN_CAP = 0.05  # rad ... up to this
+_FOLD_STEP = 1e-9  # rad: solve also asks the ideal arm this far beside t (at least) ...
+_FOLD_GAIN = 100.0  # ... or this times the deviation, for the rows of a fold (_across_fold)
+_FEASIBLE_REACH = 1e-6  # rad: with no ideal row at or beside t, the nearest feasible t this far ...
+_FEASIBLE_GAIN = 1000.0  # ... or this times the deviation seeds solve (_nearest_feasible)
+_FOLD_SAME = 1e-4  # rad: a row beside t this close to one at t is that one
+_SPLIT_SLACK = 1e-6  # rad: a re-split's q1 + q3 this far from the row's (clipped into both ranges)
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
 _PIN = 0.3  # rad: an aligned-corner seed's odd joints this near a limit are also tried on it (_pinned)
@@ -462,10 +468,15 @@ class NearIK:
             out[i] = pos <= POSE_TOL + self._gain[0] * defect and rot <= POSE_TOL + self._gain[1] * defect
         return out
 
-    def _polished(self, T: np.ndarray, Q: np.ndarray, *, hold: bool = True) -> np.ndarray:
+    def _polished(
+        self, T: np.ndarray, Q: np.ndarray, *, hold: bool = True, thorough: bool = False
+    ) -> np.ndarray:
         """Return the rows of Q (k, 7) polished on the arm that pass the check, distinct.
 
-        With ``hold``, the parameter joint (θ1, q7) is held at its value.
+        With ``hold``, the parameter joint (θ1, q7) is held at its value. With ``thorough``, a
+        row whose Newton polish stalls is finished and re-split (:meth:`_polish_row`: ``solve``);
+        else Newton alone decides (``solve_all``'s many rows: the thorough polish made it ~15×
+        slower at the Panda's shoulder, 12 ms → 111 ms median, for 8 % more rows).
         """
         out: list[np.ndarray] = []
         keys: list[float] = []  # θ_1 of the kept rows, sorted, with their indices in out:
@@ -473,8 +484,12 @@ class NearIK:
         for q in np.atleast_2d(Q):
             if not np.all(np.isfinite(q)):
                 continue
-            p, _ = self._polisher.polish(T, q, hold=self._hold if hold else None)
-            if not self._passes(T, p[None])[0]:
+            if thorough:
+                p, good = self._polish_row(T, q, hold=hold)
+            else:
+                p, _ = self._polisher.polish(T, q, hold=self._hold if hold else None)
+                good = bool(self._passes(T, p[None])[0])
+            if not good:
                 continue
             lo, hi = bisect.bisect_left(keys, p[0] - _SAME), bisect.bisect_right(keys, p[0] + _SAME)
             if all(np.abs(p - out[order[i]]).max() > _SAME for i in range(lo, hi)):
@@ -483,6 +498,68 @@ class NearIK:
                 order.insert(k, len(out))
                 out.append(p)
         return np.array(out).reshape(-1, 7)
+
+    def _held_mask(self) -> np.ndarray | None:
+        if self._hold is None:
+            return None
+        mask = np.zeros(7, dtype=bool)
+        mask[self._hold] = True
+        return mask
+
+    def _polish_row(self, T: np.ndarray, q: np.ndarray, *, hold: bool = True) -> tuple[np.ndarray, bool]:
+        """Return a row q (7,) polished on the arm and whether it passes the check.
+
+        Newton first (the parameter joint held with ``hold``); where it stalls short of the
+        pose, the undamped Gauss–Newton of :meth:`Polisher.finish` from there, the parameter
+        still held. Near a singular configuration of the six other joints (the Panda's shoulder,
+        q2 within ~1e-7 of 0 on an arm 1e-8 off its structure: σ_min(J) ~ |q2|) Newton's
+        damping λ ≥ 1e-12 shrinks the step along the near-null direction by σ²/(σ² + λ) and the
+        polish stops at ‖e‖ ~ 1e-9, though a solution lies one undamped step away. Where that
+        fails too at the Panda's shoulder, the row re-split (:meth:`_resplit`).
+        """
+        held = self._hold if hold else None
+        p, err = self._polisher.polish(T, q, hold=held)
+        if self._passes(T, p[None])[0]:
+            return p, True
+        if not err <= _STALLED:
+            return p, False
+        mask = self._held_mask() if hold else None
+        p, _ = self._polisher.finish(T, p, held=mask)
+        if self._passes(T, p[None])[0]:
+            return p, True
+        root = self._resplit(T, q, mask)
+        return (p, False) if root is None else (root, True)
+
+    def _resplit(self, T: np.ndarray, q: np.ndarray, mask: np.ndarray | None) -> np.ndarray | None:
+        """Return the Panda row q (7,) at its shoulder singularity re-split and finished, or None.
+
+        With q2 within :data:`_ALIGNED_BAND` of 0 the ideal arm fixes only σ = q1 + q3 there
+        (modulo 2π: it returns one of σ, σ ± 2π); the real arm, its axes 1 and 3 off by δ,
+        isolated splits, where the error ~ δ |sin(q1 − q1*)| along the splits is too flat for
+        Gauss–Newton to cross. The splits (q1, σ' − q1) for σ' in {σ, σ ± 2π} and q1 on a grid
+        of :data:`_GRID` values over its range and where q1 or q3 is on a limit (clipped into
+        both ranges; nearest q's q1 first) are finished, q7 held: the first that passes. (With
+        6-decimal constants, δ = 6.5e-7, the circle breaks into several roots, e.g. 0.2 rad
+        apart: this finds one of them, not all.)
+        """
+        if self.structure != "panda" or mask is None or abs(math.sin(q[1])) > _ALIGNED_BAND:
+            return None
+        lo, hi = self.lower, self.upper
+        splits = []
+        for total in q[0] + q[2] + np.array([0.0, -2.0 * math.pi, 2.0 * math.pi]):
+            firsts = np.concatenate([np.linspace(lo[0], hi[0], _GRID), [total - hi[2], total - lo[2]]])
+            for first in firsts:
+                q1 = min(max(first, lo[0]), hi[0])
+                q3 = min(max(total - q1, lo[2]), hi[2])
+                if abs(q1 + q3 - total) <= _SPLIT_SLACK:  # (a sum at the corner of both limits: clipped)
+                    splits.append((abs(q1 - q[0]) + abs(total - q[0] - q[2]), q1, q3))
+        for _gap, q1, q3 in sorted(splits):
+            x = q.copy()
+            x[0], x[2] = q1, q3
+            p, _ = self._polisher.finish(T, x, held=mask)
+            if self._passes(T, p[None])[0]:
+                return p
+        return None
 
     def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights) -> np.ndarray:
         """Return the numeric IK's answer from q_ref, polished and checked.
@@ -533,7 +610,82 @@ class NearIK:
         the minimum-norm Newton from the ideal row), kept when they pass the check.
         """
         T = _pose(T)
-        return self._polished(T, self.ideal.solve(T, t))
+        rows = self.ideal.solve(T, t)
+        rows = np.concatenate([rows, self._across_fold(T, t, rows)])
+        out = self._polished(T, rows, thorough=True)
+        wide = self._widened()
+        if wide is not None:  # rows next to a limit whose ideal counterparts lie just beyond it
+            try:
+                more = np.clip(wide.solve(T, t), self.lower, self.upper)
+            except (InvalidInput, SolverError):
+                more = np.zeros((0, 7))
+            if len(rows) and len(more):  # those the ideal arm has too were polished already
+                gap = np.abs(more[:, None, :] - rows[None, :, :]).max(axis=2).min(axis=1)
+                more = more[gap > _SAME]
+            out = self._polished(T, np.concatenate([out, more]), thorough=True) if len(more) else out
+        return out
+
+    def _across_fold(self, T: np.ndarray, t, rows: np.ndarray) -> np.ndarray:
+        """Return the ideal arm's rows just beside t that it has not at t, the parameter set to t: (k, 7).
+
+        Where two branches meet (the Panda's shoulder: q2 = ±√(…) → 0), the real arm's
+        pair of roots at t (q2 ~ 1e-7) can map onto the ideal arm just beyond the fold, where
+        its closed form has no row at t but has both at t ± ε (ε = max(1e-9, 100 δ): on the
+        8-decimal Panda the pair reappears 1e-9 from t). Those rows, with the parameter joint
+        put back at t, seed the polish. Only where a side has more rows than t; none for the
+        SRS arm angle (not a joint). With no row at t or beside it, those at the ideal arm's
+        nearest feasible parameter (:meth:`_nearest_feasible`).
+        """
+        if self._hold is None:
+            return np.zeros((0, 7))
+        eps = max(_FOLD_STEP, _FOLD_GAIN * self.deviation)
+        value = float(t)
+        for side in (value - eps, value + eps):
+            if not self.lower[self._hold] <= side <= self.upper[self._hold]:
+                continue
+            try:
+                beside = self.ideal.solve(T, side)
+            except (InvalidInput, SolverError):
+                continue
+            if len(beside) > len(rows):
+                beside = np.array(beside, dtype=float)
+                beside[:, self._hold] = value
+                if len(rows):
+                    gap = np.abs(beside[:, None, :] - rows[None, :, :]).max(axis=2).min(axis=1)
+                    beside = beside[gap > _FOLD_SAME]
+                return beside
+        return self._nearest_feasible(T, value) if not len(rows) else np.zeros((0, 7))
+
+    def _nearest_feasible(self, T: np.ndarray, t: float) -> np.ndarray:
+        """Return the ideal arm's rows at its feasible parameter nearest t, the parameter set to t: (k, 7).
+
+        Where the ideal arm has no row at or beside t (:meth:`_feasible_near`); else none.
+        """
+        near = self._feasible_near(T, t)
+        if near is None:
+            return np.zeros((0, 7))
+        try:
+            rows = np.array(self.ideal.solve(T, near), dtype=float).reshape(-1, 7)
+        except (InvalidInput, SolverError):
+            return np.zeros((0, 7))
+        rows[:, self._hold] = t
+        return rows
+
+    def _feasible_near(self, T: np.ndarray, t: float) -> float | None:
+        """Return the ideal arm's feasible parameter nearest t within max(1e-6, 1000 δ) of it, or None.
+
+        E.g. on a Panda whose q4 upper limit is 0, at q4 = 0 the ideal arm's feasible set near
+        the real arm's q7 can be a 4e-10-wide interval 2e-10 from it.
+        """
+        try:
+            ivs = self.ideal.intervals(T)
+        except (InvalidInput, SolverError):
+            return None
+        ends = [min(max(t, lo), hi) for lo, hi in ivs]
+        if not ends:
+            return None
+        nearest = min(ends, key=lambda x: abs(x - t))
+        return nearest if abs(nearest - t) <= max(_FEASIBLE_REACH, _FEASIBLE_GAIN * self.deviation) else None
 
     def solve_batch(self, Ts, ts) -> tuple[np.ndarray, np.ndarray]:
         """Vectorized :meth:`solve`: Ts (N, 4, 4), ts (N,) → q (N, B, 7) (NaN where not ok), ok (N, B)."""
@@ -542,10 +694,34 @@ class NearIK:
         q, ok = self.ideal.solve_batch(Ts, ts)
         q, ok = np.array(q, dtype=float), np.array(ok, dtype=bool)
         for i, b in zip(*np.nonzero(ok), strict=True):
-            p, _ = self._polisher.polish(Ts[i], q[i, b], hold=self._hold)
-            good = bool(self._passes(Ts[i], p[None])[0])
+            p, good = self._polish_row(Ts[i], q[i, b])
             ok[i, b] = good
             q[i, b] = p if good else np.nan
+        # the slots still empty, as solve fills them: the widened ideal arm's rows (next to a limit)
+        # and the ideal arm's just beside t (across a fold, _across_fold), the parameter put at t
+        sources = [] if ok.all() else [(self._widened(), ts)]
+        if self._hold is not None and not ok.all():
+            eps = max(_FOLD_STEP, _FOLD_GAIN * self.deviation)
+            lo, hi = self.lower[self._hold], self.upper[self._hold]
+            sources += [(self.ideal, np.clip(ts - eps, lo, hi)), (self.ideal, np.clip(ts + eps, lo, hi))]
+        if self._hold is not None and not ok.any(axis=1).all():
+            # with no slot at all: the ideal arm's nearest feasible parameter (as solve)
+            at = np.array(ts, dtype=float)
+            for i in np.flatnonzero(~ok.any(axis=1)):
+                near = self._feasible_near(Ts[i], float(ts[i]))
+                at[i] = ts[i] if near is None else near
+            sources.append((self.ideal, at))
+        for solver, at in sources:
+            if solver is None or ok.all():
+                continue
+            qs, oks = solver.solve_batch(Ts, at)
+            for i, b in zip(*np.nonzero(np.asarray(oks, dtype=bool) & ~ok), strict=True):
+                x = np.clip(qs[i, b], self.lower, self.upper)
+                if self._hold is not None:
+                    x[self._hold] = ts[i]
+                p, good = self._polish_row(Ts[i], x)
+                if good:
+                    ok[i, b], q[i, b] = True, p
         q[~ok] = np.nan
         return q, ok
 
