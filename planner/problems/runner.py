@@ -22,7 +22,8 @@ Rows of a follow problem: one per ``kind="follow"`` controller
 (:meth:`planner.ik.ArmarIK.follow`), and ``retimed``: the first follower's path retimed.
 
 Rows of a task problem (``[[via]]`` or ``[pick_place]``, :mod:`planner.problems.tasks`):
-``optimal``, :func:`planner.trajopt.min_jerk` through the task's via points (obstacle-free),
+``optimal``, :func:`planner.trajopt.min_jerk` through the task's via points (obstacle-free; on a
+finer grid when the task's is infeasible, :func:`planner.problems.tasks.optimal`),
 and, with a ``[scene]``, ``planned``: the collision-free motion of the hook
 :func:`planner.problems.tasks.plan_task` (absent when the hook returns None). No gap: the
 row is the optimum; ``via_error_max`` is the largest miss of a via point (module list below).
@@ -481,23 +482,12 @@ def _free_gap(problem: Problem, row: Row, model, skipped: dict, step, known=None
 
 def _run_task(problem: Problem, step) -> ProblemResult:
     """Run a task problem: ``optimal`` through the via points, then the hook with a scene."""
-    from planner.problems.tasks import plan_task
-    from planner.trajopt import min_jerk
+    from planner.problems.tasks import optimal, plan_task
 
     task = problem.task
     assert task is not None  # the caller's branch
     step("optimal")
-    opt = min_jerk(
-        problem.arm,
-        problem.q0,
-        target=task.target,
-        duration=task.duration,
-        knots=task.knots,
-        cost=problem.optimizer["cost"],
-        via=list(task.via),
-        dt=problem.dt,
-        **_weight(problem),
-    )
+    opt = optimal(problem, task, **_weight(problem))
     rows = {"optimal": Row("optimal", "optimal", opt)}
     if problem.scene is not None:
         step("planned")

@@ -35,6 +35,17 @@ L·Tr(−approach a) (free), the release L (t = d₁ + d₂, stop), and the fina
 L·Tr(−retreat a) at T = d₁ + d₂ + d₃ (a the approach axis, P and L the pick and place poses).
 The optimizer's knots are then the fewest ≥ ``optimizer.knots`` that put both stops on knots
 (:func:`aligned_knots`: a stop between knots shares one interval's jerk on both sides).
+
+The runner's ``optimal`` row is :func:`optimal`: :func:`planner.trajopt.min_jerk` on those K
+knots, and, when that grid is infeasible, on 2K − 1 knots, then 4K − 3 (:data:`REFINEMENTS`
+halvings of the spacing h = T / (K − 1); every knot stays a knot, so the stops stay on knots).
+A coarse grid can be infeasible where a finer one is not: a free via point next to a stop
+(the pre-grasp, the lift, the pre-place) that the time search starts within the interval
+beside the stop lies on a cubic that leaves rest with one free jerk, q = q_stop + u τ³ / 6,
+so reaching it a joint distance d at τ from the stop takes the speed 3 d / τ there (the
+Panda's pre-place of approach 0.06 m at 21 knots over 10 s: 0.36 rad at 0.38 s, 2.8 rad/s
+against the URDF's 2.175). When every grid is infeasible the error names the fields to
+change: ``pick_place.durations`` (or ``optimizer.duration``) and ``optimizer.knots``.
 """
 
 from __future__ import annotations
@@ -46,14 +57,17 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from planner import _checks
-from planner.errors import InvalidInput
+from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, SolverError
 
 if TYPE_CHECKING:
     from planner.problems.files import Problem, _Table
     from planner.trajectory import Trajectory
     from planner.trajopt import Via
 
-__all__ = ["Grasp", "Task", "aligned_knots", "plan_task", "read_task"]
+__all__ = ["REFINEMENTS", "Grasp", "Task", "aligned_knots", "optimal", "plan_task", "read_task"]
+
+#: How many times :func:`optimal` halves the knot spacing after an infeasible grid.
+REFINEMENTS = 2
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 _VIA_KEYS = {"position", "rpy_deg", "pose", "q", "q_deg", "t", "tol", "rot_tol_deg", "stop"}
@@ -317,6 +331,58 @@ def read_task(root: _Table, arm, q0, target, scene, optimizer: dict) -> Task:
     stops = [v.t for v in via if v.stop and v.t is not None]
     knots = _knots(root, optimizer["knots"], duration, stops) if stops else optimizer["knots"]
     return Task("sequence", via, target, duration, knots)
+
+
+def optimal(problem: Problem, task: Task, **options) -> Trajectory:
+    """Return :func:`planner.trajopt.min_jerk` through the task's via points, refining an infeasible grid.
+
+    On ``task.knots`` = K knots, then (each time the solver reports the grid infeasible,
+    :class:`~planner.errors.InfeasibleProblem`) on 2K − 1 knots, up to :data:`REFINEMENTS`
+    times and :data:`planner._checks.MAX_KNOTS` (module docstring: why a finer grid can be
+    feasible). ``options``: further keywords of ``min_jerk`` (``joint_weight``). The answer
+    is ``min_jerk``'s, verified by it (limits at every time, via points within tolerance);
+    ``info["knots"]`` the grid it was found on, ``info["knots_tried"]`` the grids tried.
+    Raises InfeasibleProblem naming the fields to change when every grid is infeasible, or
+    when a finer grid of an infeasible one does not converge either (NotConverged); a
+    NotConverged on the first grid is raised as min_jerk raises it.
+    """
+    from planner.trajopt import min_jerk
+
+    grids = [task.knots]
+    while len(grids) <= REFINEMENTS and 2 * grids[-1] - 1 <= _checks.MAX_KNOTS:
+        grids.append(2 * grids[-1] - 1)
+    failed: list[tuple[int, SolverError]] = []
+    for K in grids:
+        try:
+            traj = min_jerk(
+                problem.arm,
+                problem.q0,
+                target=task.target,
+                duration=task.duration,
+                knots=K,
+                cost=problem.optimizer["cost"],
+                via=list(task.via),
+                dt=problem.dt,
+                **options,
+            )
+        except InfeasibleProblem as exc:
+            failed.append((K, exc))
+            continue
+        except NotConverged as exc:
+            if not failed:  # not a grid's infeasibility: min_jerk's own error
+                raise
+            failed.append((K, exc))  # a finer grid of an infeasible task: the search stalls
+            break
+        traj.info["knots_tried"] = [K for K, _ in failed] + [K]
+        return traj
+    durations = "pick_place.durations" if task.kind == "pick_place" else "optimizer.duration"
+    tried = "; ".join(f"{K} knots: {exc}" for K, exc in failed)
+    raise InfeasibleProblem(
+        f"no minimum-jerk motion through the task's via points ({tried}): lengthen {durations} "
+        "(the segment whose via points are far apart in the joints for its time) or raise optimizer.knots",
+        status=failed[0][1].status,
+        solver=failed[0][1].solver,
+    )
 
 
 def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | None:
