@@ -43,9 +43,11 @@ A coarse grid can be infeasible where a finer one is not: a free via point next 
 (the pre-grasp, the lift, the pre-place) that the time search starts within the interval
 beside the stop lies on a cubic that leaves rest with one free jerk, q = q_stop + u τ³ / 6,
 so reaching it a joint distance d at τ from the stop takes the speed 3 d / τ there (the
-Panda's pre-place of approach 0.06 m at 21 knots over 10 s: 0.36 rad at 0.38 s, 2.8 rad/s
-against the URDF's 2.175). When every grid is infeasible the error names the fields to
-change: ``pick_place.durations`` (or ``optimizer.duration``) and ``optimizer.knots``.
+Panda's pre-place of approach 0.06 m on 21 knots over 10 s, where IPOPT's search starts it
+0.38 s before the release: joint 4 0.36 rad from it at their IK configurations, 2.8 rad/s
+against the URDF's 2.175; on 41 knots the search starts elsewhere and solves). When every
+grid is infeasible the error names the fields to change: ``pick_place.durations`` (or
+``optimizer.duration``) and ``optimizer.knots``.
 """
 
 from __future__ import annotations
