@@ -162,7 +162,7 @@ def test_a_task_infeasible_on_every_grid_names_the_durations(tmp_path):
 
 
 def test_the_grids_refined_and_the_error(tmp_path, armar_problem, monkeypatch):
-    """K, 2K − 1, 4K − 3 (the stops stay on knots), then an error naming the fields; NotConverged passes."""
+    """K, 2K − 1, 4K − 3 (the stops stay on knots), then an error naming the fields and each grid's error."""
     import planner.trajopt as trajopt
 
     problem = armar_problem
@@ -188,9 +188,9 @@ def test_the_grids_refined_and_the_error(tmp_path, armar_problem, monkeypatch):
 
     tried.clear()
     monkeypatch.setattr(trajopt, "min_jerk", stalls)
-    with pytest.raises(pl.errors.NotConverged, match="stalled"):
+    with pytest.raises(pl.errors.NotConverged, match="stalled.*lengthen optimizer.duration") as info:
         optimal(problem, problem.task)
-    assert tried == [K]
+    assert tried == [K, 2 * K - 1, 4 * K - 3] and info.value.status == "Maximum_Iterations_Exceeded"
 
 
 @pytest.fixture

@@ -37,16 +37,17 @@ The optimizer's knots are then the fewest ≥ ``optimizer.knots`` that put both 
 (:func:`aligned_knots`: a stop between knots shares one interval's jerk on both sides).
 
 The runner's ``optimal`` row is :func:`optimal`: :func:`planner.trajopt.min_jerk` on those K
-knots, and, when that grid is infeasible, on 2K − 1 knots, then 4K − 3 (:data:`REFINEMENTS`
-halvings of the spacing h = T / (K − 1); every knot stays a knot, so the stops stay on knots).
+knots, and, when the solver finds no motion on that grid (infeasible, or not converged), on
+2K − 1 knots, then 4K − 3 (:data:`REFINEMENTS` halvings of the spacing h = T / (K − 1);
+every knot stays a knot, so the stops stay on knots).
 A coarse grid can be infeasible where a finer one is not: a free via point next to a stop
 (the pre-grasp, the lift, the pre-place) that the time search starts within the interval
 beside the stop lies on a cubic that leaves rest with one free jerk, q = q_stop + u τ³ / 6,
 so reaching it a joint distance d at τ from the stop takes the speed 3 d / τ there (the
 Panda's pre-place of approach 0.06 m on 21 knots over 10 s, where IPOPT's search starts it
 0.38 s before the release: joint 4 0.36 rad from it at their IK configurations, 2.8 rad/s
-against the URDF's 2.175; on 41 knots the search starts elsewhere and solves). When every
-grid is infeasible the error names the fields to change: ``pick_place.durations`` (or
+against the URDF's 2.175; on 41 knots the search starts elsewhere and solves). When no grid
+gives a motion, the error names the fields to change: ``pick_place.durations`` (or
 ``optimizer.duration``) and ``optimizer.knots``.
 """
 
@@ -68,7 +69,7 @@ if TYPE_CHECKING:
 
 __all__ = ["REFINEMENTS", "Grasp", "Task", "aligned_knots", "optimal", "plan_task", "read_task"]
 
-#: How many times :func:`optimal` halves the knot spacing after an infeasible grid.
+#: How many times :func:`optimal` halves the knot spacing after a grid without a motion.
 REFINEMENTS = 2
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -338,15 +339,15 @@ def read_task(root: _Table, arm, q0, target, scene, optimizer: dict) -> Task:
 def optimal(problem: Problem, task: Task, **options) -> Trajectory:
     """Return :func:`planner.trajopt.min_jerk` through the task's via points, refining an infeasible grid.
 
-    On ``task.knots`` = K knots, then (each time the solver reports the grid infeasible,
-    :class:`~planner.errors.InfeasibleProblem`) on 2K − 1 knots, up to :data:`REFINEMENTS`
-    times and :data:`planner._checks.MAX_KNOTS` (module docstring: why a finer grid can be
-    feasible). ``options``: further keywords of ``min_jerk`` (``joint_weight``). The answer
+    On ``task.knots`` = K knots, then (each time the solver finds no motion on the grid:
+    :class:`~planner.errors.InfeasibleProblem`, or :class:`~planner.errors.NotConverged`, an
+    IPOPT search that ends infeasible at its iteration limit) on 2K − 1 knots, up to
+    :data:`REFINEMENTS` times and :data:`planner._checks.MAX_KNOTS` (module docstring: why a
+    finer grid can be feasible). ``options``: further keywords of ``min_jerk`` (``joint_weight``). The answer
     is ``min_jerk``'s, verified by it (limits at every time, via points within tolerance);
     ``info["knots"]`` the grid it was found on, ``info["knots_tried"]`` the grids tried.
-    Raises InfeasibleProblem naming the fields to change when every grid is infeasible, or
-    when a finer grid of an infeasible one does not converge either (NotConverged); a
-    NotConverged on the first grid is raised as min_jerk raises it.
+    When no grid gives a motion, raises InfeasibleProblem (every grid infeasible) or
+    NotConverged, naming the fields to change and each grid's error.
     """
     from planner.trajopt import min_jerk
 
@@ -367,23 +368,19 @@ def optimal(problem: Problem, task: Task, **options) -> Trajectory:
                 dt=problem.dt,
                 **options,
             )
-        except InfeasibleProblem as exc:
+        except (InfeasibleProblem, NotConverged) as exc:
             failed.append((K, exc))
             continue
-        except NotConverged as exc:
-            if not failed:  # not a grid's infeasibility: min_jerk's own error
-                raise
-            failed.append((K, exc))  # a finer grid of an infeasible task: the search stalls
-            break
         traj.info["knots_tried"] = [K for K, _ in failed] + [K]
         return traj
     durations = "pick_place.durations" if task.kind == "pick_place" else "optimizer.duration"
     tried = "; ".join(f"{K} knots: {exc}" for K, exc in failed)
-    raise InfeasibleProblem(
+    kind = InfeasibleProblem if all(isinstance(e, InfeasibleProblem) for _, e in failed) else NotConverged
+    raise kind(
         f"no minimum-jerk motion through the task's via points ({tried}): lengthen {durations} "
         "(the segment whose via points are far apart in the joints for its time) or raise optimizer.knots",
-        status=failed[0][1].status,
-        solver=failed[0][1].solver,
+        status=failed[-1][1].status,
+        solver=failed[-1][1].solver,
     )
 
 
