@@ -26,7 +26,15 @@ from planner.problems.tasks import optimal
 from planner.trajopt.via import VIA_SLACK
 
 ROOT = Path(__file__).resolve().parents[1] / "problems"
-FIELDS = ("pick_place.durations", "optimizer.duration", "optimizer.knots", "pick_place", "via", "target")
+#: What a solver error must name (a field to change), or the key a reach check names.
+FIELDS = (
+    "pick_place.durations",
+    "pick_place.approach",
+    "optimizer.duration",
+    "via.t",
+    "optimizer.knots",
+    ": key '",
+)
 
 
 def _panda_text() -> str:
@@ -155,10 +163,10 @@ def test_the_reviewers_variant_solves_on_a_finer_grid(tmp_path):
 def test_a_task_infeasible_on_every_grid_names_the_durations(tmp_path):
     """A 0.5 s reach of joint 5 by 2.8 rad (v_max 2.61 rad/s): no grid helps; the error says what to do."""
     problem = load(panda_variant(tmp_path, durations=(0.5, 4.0, 2.0)))
-    with pytest.raises(pl.errors.InfeasibleProblem, match="lengthen pick_place.durations") as info:
+    with pytest.raises(pl.errors.PlannerError, match="lengthen pick_place.durations") as info:
         optimal(problem, problem.task)
     assert f"{problem.task.knots} knots: IPOPT found no feasible" in str(info.value)
-    assert "optimizer.knots" in str(info.value)
+    assert "pick_place.approach" in str(info.value) and "optimizer.knots" in str(info.value)
 
 
 def test_the_grids_refined_and_the_error(tmp_path, armar_problem, monkeypatch):
@@ -177,6 +185,7 @@ def test_the_grids_refined_and_the_error(tmp_path, armar_problem, monkeypatch):
         optimal(problem, problem.task)
     K = problem.task.knots
     assert tried == [K, 2 * K - 1, 4 * K - 3] and "raise optimizer.knots" in str(info.value)
+    assert "(via.t)" in str(info.value) and f"{4 * K - 3} knots: no" in str(info.value)
     assert info.value.status == "Infeasible_Problem_Detected"
     stops = [v.t for v in problem.task.via if v.stop]
     steps = np.array(stops) * (np.array(tried)[:, None] - 1) / problem.task.duration

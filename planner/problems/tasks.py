@@ -47,8 +47,11 @@ so reaching it a joint distance d at τ from the stop takes the speed 3 d / τ t
 Panda's pre-place of approach 0.06 m on 21 knots over 10 s, where IPOPT's search starts it
 0.38 s before the release: joint 4 0.36 rad from it at their IK configurations, 2.8 rad/s
 against the URDF's 2.175; on 41 knots the search starts elsewhere and solves). When no grid
-gives a motion, the error names the fields to change: ``pick_place.durations`` (or
-``optimizer.duration``) and ``optimizer.knots``.
+gives a motion, the error names the fields to change: ``pick_place.durations``,
+``pick_place.approach`` / ``retreat`` (a sequence: ``optimizer.duration``, ``via.t``) and
+``optimizer.knots``. Not every failure is the grid's: on the Panda file an approach of 2 cm
+fails on 21, 41 and 81 knots (and on 161, and with the durations doubled) while 6 cm solves:
+IPOPT's free-time search of :func:`planner.trajopt.min_jerk` does not find a feasible start.
 """
 
 from __future__ import annotations
@@ -373,12 +376,17 @@ def optimal(problem: Problem, task: Task, **options) -> Trajectory:
             continue
         traj.info["knots_tried"] = [K for K, _ in failed] + [K]
         return traj
-    durations = "pick_place.durations" if task.kind == "pick_place" else "optimizer.duration"
+    if task.kind == "pick_place":
+        change = (
+            "lengthen pick_place.durations (a segment too short for the joints' travel), lengthen "
+            "pick_place.approach / pick_place.retreat (a free via point a few cm from a stop)"
+        )
+    else:
+        change = "lengthen optimizer.duration, give the free via points a time (via.t)"
     tried = "; ".join(f"{K} knots: {exc}" for K, exc in failed)
     kind = InfeasibleProblem if all(isinstance(e, InfeasibleProblem) for _, e in failed) else NotConverged
     raise kind(
-        f"no minimum-jerk motion through the task's via points ({tried}): lengthen {durations} "
-        "(the segment whose via points are far apart in the joints for its time) or raise optimizer.knots",
+        f"no minimum-jerk motion through the task's via points ({tried}): {change}, or raise optimizer.knots",
         status=failed[-1][1].status,
         solver=failed[-1][1].solver,
     )
