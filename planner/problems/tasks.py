@@ -43,15 +43,17 @@ every knot stays a knot, so the stops stay on knots).
 A coarse grid can be infeasible where a finer one is not: a free via point next to a stop
 (the pre-grasp, the lift, the pre-place) that the time search starts within the interval
 beside the stop lies on a cubic that leaves rest with one free jerk, q = q_stop + u τ³ / 6,
-so reaching it a joint distance d at τ from the stop takes the speed 3 d / τ there (the
-Panda's pre-place of approach 0.06 m on 21 knots over 10 s, where IPOPT's search starts it
-0.38 s before the release: joint 4 0.36 rad from it at their IK configurations, 2.8 rad/s
-against the URDF's 2.175; on 41 knots the search starts elsewhere and solves). When no grid
-gives a motion, the error names the fields to change: ``pick_place.durations``,
-``pick_place.approach`` / ``retreat`` (a sequence: ``optimizer.duration``, ``via.t``) and
-``optimizer.knots``. Not every failure is the grid's: on the Panda file an approach of 2 cm
-fails on 21, 41 and 81 knots (and on 161, and with the durations doubled) while 6 cm solves:
-IPOPT's free-time search of :func:`planner.trajopt.min_jerk` does not find a feasible start.
+so reaching it a joint distance d at τ from the stop takes the speed 3 d / τ there, and
+the same cubic is (h / τ)³ d from the stop at the interval's far knot (the Panda's pre-place
+of approach 0.06 m on 21 knots over 10 s, where IPOPT's search starts it 0.38 s before the
+release: joint 4 0.36 rad from it at their IK configurations, 2.8 rad/s against the URDF's
+2.175; on 41 knots the search starts elsewhere and solves). When no grid gives a motion,
+the error names the fields to change: ``pick_place.durations``, ``pick_place.approach`` /
+``retreat`` (a sequence: ``optimizer.duration``, ``via.t``) and ``optimizer.knots``. Not
+every failure is the grid's: on the Panda file an approach of 2 cm fails on 21, 41 and 81
+knots (and on 161; with the durations doubled, on 21) while 6 cm solves: IPOPT's free-time
+search of :func:`planner.trajopt.min_jerk` starts the pre-grasp 0.10 s before the grasp
+(hand chord lengths), the first solve there is infeasible, and the search stops there.
 """
 
 from __future__ import annotations
