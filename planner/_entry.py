@@ -59,3 +59,22 @@ def main(command=None) -> int:
     finally:
         for signum in STOP_SIGNALS:
             signal.signal(signum, signal.SIG_IGN)
+        _forget_caught_interrupt()
+
+
+def _forget_caught_interrupt() -> None:
+    """Clear CPython's record of a KeyboardInterrupt that left an ``exec`` of a string.
+
+    CPython runs ``exec(text)`` through the same routine as a main module, and that routine
+    records a KeyboardInterrupt leaving it as "unhandled" even when a caller catches it;
+    under ``python -m`` the interpreter then ends the process by SIGINT after its shutdown
+    (status −2, exit code 130 to a shell) whatever exit code ``sys.exit`` gave. The command
+    turns every stop signal into a KeyboardInterrupt (:class:`planner.cli._Interrupts`), and
+    code that ``exec`` s text runs often: a dataclass or named tuple being created while a
+    module imports. Held out: ``python -m planner.cli view`` sent SIGHUP as it imported
+    ``planner.robots`` printed SIGHUP's line and then died by SIGINT (4 of 120 signalled
+    runs). The routine resets the record each time it starts, so one ``exec`` that completes
+    clears it. The installed ``planner`` script is a file, whose ``sys.exit`` code is final,
+    but the same call is harmless there.
+    """
+    exec("pass")

@@ -170,3 +170,31 @@ def test_python_m_planner_cli_stopped_while_it_imports(signum, module):
     assert run.returncode == 128 + signum, (run.returncode, run.stderr[-2000:])
     assert run.stdout == ""
     assert run.stderr == interrupted_line(signum) + "\n"
+
+
+def test_an_interrupt_caught_out_of_an_exec_keeps_the_commands_exit_code(tmp_path):
+    """Under ``python -m``, an interrupt caught after it left ``exec(text)`` keeps the exit code.
+
+    The KeyboardInterrupt of a stop signal leaves an ``exec`` when it lands as a dataclass is
+    made while a module imports; it must not turn the command's exit code into a death by
+    SIGINT. Held out: ``python -m planner.cli view`` sent SIGHUP while it imported ``planner.robots``
+    printed SIGHUP's line and exited 130. The module below is run as ``python -m`` (as the
+    signal tests run the command); on the old code its status is -2 (killed by SIGINT).
+    """
+    (tmp_path / "caught_in_exec.py").write_text(
+        "import sys\n"
+        "from planner._entry import main\n"
+        "def command():\n"
+        "    try:\n"
+        "        exec('raise KeyboardInterrupt')\n"
+        "    except KeyboardInterrupt:\n"
+        "        return 129\n"
+        "    return 0\n"
+        "sys.exit(main(command))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(tmp_path)])}
+    run = subprocess.run(
+        [sys.executable, "-m", "caught_in_exec"], capture_output=True, text=True, timeout=120, env=env
+    )
+    assert run.returncode == 129, (run.returncode, run.stderr)
+    assert run.stdout == "" and run.stderr == ""
