@@ -645,6 +645,8 @@ class _Problem:
         n, h = spline.layout.n, spline.layout.h
         self.n, self.h = n, h
         self.B_n = np.kron(spline.B, np.eye(n))  # (q_k, q'_k, q''_k, u_k) stacked = B_n C[k : k + 4] stacked
+        # the regularization's Hessian 2wh on the jerks u_k, in C[k : k + 4]: the same for every interval
+        self.jerk_hessian = 2 * weight * h * self.B_n[3 * n :].T @ self.B_n[3 * n :]
         # the rows: (kind, value, via index or None); the target a position row at s = 1
         self.rows: list[tuple[str, np.ndarray, int | None]] = []
         for i, v in enumerate(vias):
@@ -699,9 +701,7 @@ class _Problem:
         """Return the Hessian of f in C as interval blocks (N, 4, n, 4, n), from the pieces Y (N, 4, n)."""
         N, n = len(Y), self.n
         hess_y = self.hess_map(Y.reshape(N, -1).T, self.h)[0].reshape(N, 4 * n, 4 * n)  # symmetric
-        u = np.arange(3 * n, 4 * n)
-        hess_y[:, u, u] += 2 * self.w * self.h
-        return (self.B_n.T @ hess_y @ self.B_n).reshape(N, 4, n, 4, n)
+        return (self.B_n.T @ hess_y @ self.B_n + self.jerk_hessian).reshape(N, 4, n, 4, n)
 
     def gauss_newton_blocks(self, Y: np.ndarray) -> np.ndarray:
         """Return the Gauss–Newton Hessian of f in C as interval blocks (N, 4, n, 4, n), from the pieces Y.
@@ -710,13 +710,13 @@ class _Problem:
         plus the regularization's 2wh on the jerks; then Bᵀ(·)B in its control points. Positive
         semi-definite per interval, and positive definite summed over them for w > 0 (the
         jerks u_k determine the variable control points: third differences from the fixed start).
+        As h (J B)ᵀ(J B) + the jerks' constant term (0.08 ms for ARMAR's 49 intervals, against
+        0.45 ms forming JᵀJ (4n × 4n) first and Bᵀ(·)B after).
         """
         N, n = len(Y), self.n
         J = self.residual_map(Y.reshape(N, -1).T, self.h)[0].reshape(N, 4 * n, 6).transpose(0, 2, 1)
-        hess_y = self.h * np.einsum("kri,krj->kij", J, J)
-        u = np.arange(3 * n, 4 * n)
-        hess_y[:, u, u] += 2 * self.w * self.h
-        return (self.B_n.T @ hess_y @ self.B_n).reshape(N, 4, n, 4, n)
+        JB = J @ self.B_n  # (N, 6, 4n): the residuals' Jacobian in C[k : k + 4]
+        return (self.h * (JB.transpose(0, 2, 1) @ JB) + self.jerk_hessian).reshape(N, 4, n, 4, n)
 
     def order(self, kind: str) -> int:
         """Return the derivative order of a row kind (position and q: 0, velocity 1, acceleration 2)."""
@@ -808,7 +808,10 @@ def _factor(
     Gauss–Newton step). With ``probe`` (the last step was one: H is likely indefinite on the
     null space still) the largest ρ is tried first, and its failure raises at once: one
     factorization instead of seven (10–23 such steps in the benchmark's hand-position cases
-    at w = 1e-4).
+    at w = 1e-4). Without it, once the first ρ fails, the ladder's largest is tried next:
+    H + ρAᵀA is positive definite for every ρ above one where it is (AᵀA is semi-definite),
+    so where the largest fails all fail, and the answer is the same with two factorizations
+    instead of seven (each run's first step there, from the least-squares multipliers).
     """
     ab = spline.band(blocks)
     penalty = np.zeros_like(blocks)
@@ -819,14 +822,15 @@ def _factor(
     smallest = 1e-8 * scale / max(float(np.max(np.abs(ab_penalty[0]))), 1e-300)
     if probe:
         cholesky_banded(ab + smallest * 100.0**5 * ab_penalty, lower=True, check_finite=False)
-    if rho == 0.0:
+    ladder = [(rho or smallest) * 100.0**j for j in range(6)]
+    first = 0.0 if rho == 0.0 else ladder.pop(0)  # the last step's ρ (or none) first
+    with contextlib.suppress(LinAlgError):
+        return cholesky_banded(ab + first * ab_penalty, lower=True, check_finite=False), first
+    if not probe:  # the largest next (the probe's ρ where ρ was 0): its failure raises
+        cholesky_banded(ab + ladder[-1] * ab_penalty, lower=True, check_finite=False)
+    for value in ladder:
         with contextlib.suppress(LinAlgError):
-            return cholesky_banded(ab, lower=True, check_finite=False), 0.0
-    rho = rho or smallest
-    for _ in range(6):
-        with contextlib.suppress(LinAlgError):
-            return cholesky_banded(ab + rho * ab_penalty, lower=True, check_finite=False), rho
-        rho *= 100.0
+            return cholesky_banded(ab + value * ab_penalty, lower=True, check_finite=False), value
     raise LinAlgError("the Hessian is indefinite on the rows' null space")
 
 
