@@ -150,12 +150,16 @@ def solved_or_named(path) -> str:
     return "solved"
 
 
-def test_the_reviewers_variant_solves_on_a_finer_grid(tmp_path):
-    """Approach 0.06 m / retreat 0.08 m: infeasible on 21 knots, solved (and verified) on 41."""
+def test_the_reviewers_variant_solves_on_its_grid(tmp_path):
+    """Approach 0.06 m / retreat 0.08 m: solved (and verified) on its 21 knots.
+
+    Its free via times once started 0.1–0.14 s from the stops (within an interval), where no
+    guess keeps v_max and IPOPT found no feasible point: then it took the 41-knot grid.
+    """
     problem = load(panda_variant(tmp_path, approach=0.06, retreat=0.08))
     assert problem.task.knots == 21
     traj = optimal(problem, problem.task)
-    assert traj.info["knots_tried"] == [21, 41] and traj.info["knots"] == 41
+    assert traj.info["knots_tried"] == [21] and traj.info["knots"] == 21
     verify(problem, traj)
 
 

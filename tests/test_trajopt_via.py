@@ -12,8 +12,10 @@ fifth derivative is orthogonal to the velocity).
 
 from math import factorial
 
+import hypothesis
 import numpy as np
 import pytest
+from hypothesis import strategies as st
 from scipy.optimize import root
 
 from planner.errors import InfeasibleProblem, InvalidInput, SolverError
@@ -493,3 +495,27 @@ def test_an_unreachable_hand_via_is_not_returned(arm):
             arm, Q0, q_goal=QG, duration=T, knots=10, cost="joint", via=[Via.hand([5.0, 0.0, 0.0], t=1.0)]
         )
     assert err.value.solver == "ipopt"
+
+
+@hypothesis.given(
+    st.lists(st.floats(0.0, 1.0), min_size=3, max_size=6),
+    st.lists(st.floats(0.0, 0.6), min_size=3, max_size=6),
+)
+@hypothesis.settings(max_examples=60, deadline=None)
+def test_spread_times_keep_the_floors_next_to_stops(chords, wanted):
+    """Free via points between two stops: each gap ≥ its floor capped at 1 / (m + 1), in order.
+
+    Floors the chord shares already keep leave the times as without them.
+    """
+    from planner.trajopt.via import MIN_GAP, spread_times
+
+    m = min(len(chords), len(wanted)) - 1
+    points = np.r_[0.0, np.cumsum(chords[: m + 1])][:, None]
+    floors = np.array(wanted[: m + 1])
+    s = spread_times([Via.joint(Q0)] * m, points, T, floors=floors)
+    gaps = np.diff(np.r_[0.0, s, 1.0])
+    cap = np.clip(floors, 2 * MIN_GAP, 1.0 / (m + 1))
+    assert np.all(gaps >= cap - 1e-12) and gaps.sum() == pytest.approx(1.0)
+    unfloored = spread_times([Via.joint(Q0)] * m, points, T)
+    if np.all(np.diff(np.r_[0.0, unfloored, 1.0]) >= cap):  # floors already kept: the times unchanged
+        np.testing.assert_allclose(s, unfloored, atol=1e-12)

@@ -491,11 +491,17 @@ def _start_times(pb: _Problem, end, q_end) -> np.ndarray:
     """Return the normalized via times to start from (:func:`planner.trajopt.via.spread_times`).
 
     The chords between the start, the via points and the end in hand positions when a via
-    point or the target is of the hand, else in configurations.
+    point or the target is of the hand, else in configurations. A free via point next to a
+    stop (a stop via point, the start or the end, all at rest) starts at least two intervals
+    2 h_s from it and, through configurations, at least 3 max_j |Δq_j| / v_max,j / T: on the
+    interval next to a stop the motion is a cubic from rest, q = q_stop + u τ³ / 6, whose
+    speed on reaching a distance d at τ is 3 d / τ (nearer, the guess and the rate-free QP
+    are infeasible and IPOPT's first solve with them).
     """
     arm = pb.arm
     q_last = end if end is not None else q_end
-    if pb.kind == "q" and not any(v.hand_kind for v in pb.via):
+    joints = pb.kind == "q" and not any(v.hand_kind for v in pb.via)
+    if joints:
         points = [pb.q0, *(v.value for v in pb.via), q_last]
     else:
 
@@ -512,7 +518,13 @@ def _start_times(pb: _Problem, end, q_end) -> np.ndarray:
             else (pb.target if pb.kind == "position" else pb.target[:3, 3])
         )
         points = [arm.position(pb.q0), *(position(v) for v in pb.via), goal]
-    return spread_times(pb.via, np.array(points, dtype=float), pb.duration)
+    stop = np.array([True, *(v.stop for v in pb.via), True])
+    free = np.array([False, *(v.t is None for v in pb.via), False])
+    floors = np.where((stop[:-1] & free[1:]) | (free[:-1] & stop[1:]), 2 * pb.layout.h, 0.0)
+    if joints and pb.v_max is not None:
+        reach = 3.0 * np.max(np.abs(np.diff(np.array(points), axis=0)) / pb.v_max, axis=1) / pb.duration
+        floors = np.where(floors > 0.0, np.maximum(floors, reach), 0.0)
+    return spread_times(pb.via, np.array(points, dtype=float), pb.duration, floors=floors)
 
 
 def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info: dict):

@@ -265,13 +265,17 @@ def weights(tau: float, order: int) -> np.ndarray:
     return out
 
 
-def spread_times(vias: Sequence[Via], points: np.ndarray, duration: float) -> np.ndarray:
+def spread_times(
+    vias: Sequence[Via], points: np.ndarray, duration: float, *, floors: np.ndarray | None = None
+) -> np.ndarray:
     """Return the normalized times (m,) to start the search from: given ones, free ones spread.
 
     ``points`` (m + 2, d): the start, every via point and the end in one space (hand positions
     or configurations). Between two given times (or an end), the free via points are placed
     in proportion to the chord lengths between successive points (uniformly when they are 0),
-    at least :data:`MIN_GAP` apart.
+    at least :data:`MIN_GAP` apart. ``floors`` (m + 1,), normalized: the smallest gap between
+    points i and i + 1 (a free via point kept off a stop), each capped at its run's uniform
+    gap (T_b − T_a) / (b − a); the other gaps of the run shrink in proportion to make room.
     """
     m = len(vias)
     times = np.full(m + 2, np.nan)
@@ -288,8 +292,27 @@ def spread_times(vias: Sequence[Via], points: np.ndarray, duration: float) -> np
         share = lengths / lengths.sum() if lengths.sum() > 0 else np.full(b - a, 1.0 / (b - a))
         share = np.maximum(share, 2 * MIN_GAP)
         share /= share.sum()
+        if floors is not None:
+            span = times[b] - times[a]
+            share = _raised(share, np.clip(floors[a:b] / span, 2 * MIN_GAP, 1.0 / (b - a)))
         times[a + 1 : b] = times[a] + (times[b] - times[a]) * np.cumsum(share)[:-1]
     return times[1:-1]
+
+
+def _raised(share: np.ndarray, floor: np.ndarray) -> np.ndarray:
+    """Return ``share`` (sum 1) with every entry at least ``floor`` (sum ≤ 1), the rest scaled down.
+
+    Water filling: an entry below its floor is set to it, the free entries are scaled to fill
+    the remainder, until none is below its floor (at most ``share.size`` rounds).
+    """
+    share, fixed = share.copy(), np.zeros(share.size, dtype=bool)
+    while (low := ~fixed & (share < floor)).any():
+        fixed |= low
+        share[fixed] = floor[fixed]
+        rest = ~fixed
+        if rest.any():
+            share[rest] *= (1.0 - share[fixed].sum()) / share[rest].sum()
+    return share / share.sum()
 
 
 class _Gaps:
