@@ -133,6 +133,14 @@ _QP_ITER = 1000
 #: it joins the active set (the answer is held to its bounds to :data:`ROW_TOL`).
 _BEYOND = 1e-13
 _PROJECTED = 1e-12
+#: A trial point's projection is abandoned (its step halved) where this many corrections have
+#: not halved the rows' residual and it is still above :data:`_DIVERGED` [m, rad]. On the
+#: benchmark's 12 hand-position cases at w = 1e-4 such projections stayed at 0.1–1 through all
+#: :data:`_PROJECTIONS` (seed 4, given times: 6 of its 74 trial points, 72 of its 312 row
+#: evaluations); the slowest that converged halved its residual in 4 (0.4 → 0.06, then 1e-13
+#: after 5 more), one rose first (0.03 → 0.05, then 1e-16 after 4 more).
+_STALLED = 4
+_DIVERGED = 1e-9
 
 
 def _b_matrix(h: float) -> np.ndarray:
@@ -1310,7 +1318,8 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
     projected back onto the via rows by Newton's corrections within the span of H⁻¹Aᵀ that
     bring the working bounds' rows to (1 − α) r_b, their value along the linear step (the
     rows' Jacobian taken at the trial point: quadratic convergence, :data:`_PROJECTIONS` at
-    most, to :data:`_PROJECTED`), and accepted where the Lagrangian f + λᵀg of the via rows
+    most, to :data:`_PROJECTED`; abandoned, α halved, where :data:`_STALLED` corrections have
+    not halved the residual), and accepted where the Lagrangian f + λᵀg of the via rows
     and the working bounds decreases (Armijo on its slope ∇fᵀd − λ_bᵀr_b, within its rounding
     at the answer, ~1e-13 of f over 49 intervals). The bounds' term counts: a working bound
     up to :data:`_ON` off its value with λ ~1e5 makes ∇fᵀd > 0 (with IK-corrected steps
@@ -1350,20 +1359,23 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
         X = kkt.X
         if working is not None:
             pb.bounds.active = list(working)  # type: ignore[union-attr]  # working is None without bounds
+        first, since = np.inf, 0  # the rows' residual at the trial point (or where bounds last joined)
         for _ in range(_PROJECTIONS if _ordered(s_try) else 0):
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
             g_try, rows_try, _ = pb.evaluate_rows(C_try, s_try, jacobian=True)
             carried = g_try.size - m - (0 if working is None else len(working))  # rows of bounds held here
-            if (
-                float(np.max(np.abs(np.r_[g_try[:m], g_try[g_try.size - carried :]]), initial=0.0))
-                <= _PROJECTED
-            ):
+            off = float(np.max(np.abs(np.r_[g_try[:m], g_try[g_try.size - carried :]]), initial=0.0))
+            if since == _STALLED and off > max(first / 2, _DIVERGED):  # not converging: a shorter step
+                break
+            first, since = min(first, off), since + 1
+            if off <= _PROJECTED:
                 if working is not None and pb.bounds.activate_beyond(C_try):  # type: ignore[union-attr]
                     g_try, rows_try, _ = pb.evaluate_rows(C_try, s_try, jacobian=True)
                     new = g_try.size - X.shape[1]  # the bounds just added: one row each, last
                     added = np.vstack([r.A for r in rows_try[len(rows_try) - new :]])
                     X = np.hstack([X, cho_solve_banded((kkt.factor, True), added.T, check_finite=False)])
                     carried = g_try.size - m - len(working)
+                    first, since = np.inf, 0
                 else:
                     merit = pb.cost(C_try) + float(lam[:m] @ g_try[:m]) + float(lam_b @ g_try[m : m + held])
                     if merit <= merit_0 + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
