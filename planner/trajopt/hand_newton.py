@@ -266,10 +266,14 @@ class Spline:
         ab = np.bincount(destination, weights=blocks.ravel()[source], minlength=4 * n * self.P * n)
         return ab.reshape(4 * n, self.P * n)
 
-    def gather(self, window: np.ndarray, k: int) -> np.ndarray:
-        """Return the rows' Jacobian (r, P n) in the variables of a Jacobian (r, 4, n) in C[k : k + 4]."""
+    def gather(self, window: np.ndarray, k: int, *, out: np.ndarray | None = None) -> np.ndarray:
+        """Return the rows' Jacobian (r, P n) in the variables of a Jacobian (r, 4, n) in C[k : k + 4].
+
+        ``out``: zeros (r, P n) to write it into (else new).
+        """
         r, n = window.shape[0], self.layout.n
-        out = np.zeros((r, self.P * n))
+        if out is None:
+            out = np.zeros((r, self.P * n))
         slots = self.slots[k]
         if slots[0] >= 0 and slots[3] == slots[0] + 3:  # 4 consecutive variable blocks (inner intervals)
             out[:, slots[0] * n : (slots[0] + 4) * n] = window.reshape(r, 4 * n)
@@ -729,6 +733,41 @@ class _Problem:
     def order(self, kind: str) -> int:
         """Return the derivative order of a row kind (position and q: 0, velocity 1, acceleration 2)."""
         return {"position": 0, "q": 0, "velocity": 1, "acceleration": 2}[kind]
+
+    def stacked_rows(self, C: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the rows' values g (m + active bounds,) and Jacobian (·, P n) in c, stacked.
+
+        The values and Jacobian of :meth:`evaluate_rows` (``jacobian=True``), by the same
+        arithmetic, written into one array: the line search's projections (:func:`_line_search`).
+        """
+        sp, n = self.spline, self.n
+        active = [] if self.bounds is None else self.bounds.active
+        A = np.zeros((self.size + len(active), sp.P * n))
+        points = []  # per row group: (k, b, q)
+        for (_, _, i), order in zip(self.rows, self.orders, strict=True):
+            k, b = sp.basis(1.0 if i is None else float(s[i]), order)
+            points.append((k, b, b @ C[k : k + 4]))
+        M = len(self.position_rows)
+        if M:
+            P_all, J_all = self.point_jacobian(np.column_stack([points[r][2] for r in self.position_rows]))
+        g = np.empty(A.shape[0])
+        m = 0
+        for r, ((kind, value, _), (k, b, q)) in enumerate(zip(self.rows, points, strict=True)):
+            lo, hi = self.offsets[r], self.offsets[r + 1]
+            if kind == "position":
+                g[lo:hi] = P_all[3 * m : 3 * m + 3] - value
+                D = J_all[3 * n * m : 3 * n * (m + 1)].reshape(n, 3).T
+                m += 1
+            else:
+                g[lo:hi], D = q - value, self.eye
+            sp.gather(D[:, None, :] * b[None, :, None], k, out=A[lo:hi])
+        if active:
+            bounds = self.bounds
+            assert bounds is not None  # active is empty without bounds
+            g[self.size :] = bounds.residuals(bounds.values(C))
+            for row, (p, j, _) in enumerate(active, start=self.size):
+                A[row] = bounds.jacobian(p, j, n)[0][0]
+        return g, A
 
     def evaluate_rows(self, C, s, *, jacobian: bool = False, lam=None, blocks=None, free=None):
         """Return the rows' values at control points C and times s, with their derivatives on request.
@@ -1362,7 +1401,7 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
         first, since = np.inf, 0  # the rows' residual at the trial point (or where bounds last joined)
         for _ in range(_PROJECTIONS if _ordered(s_try) else 0):
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
-            g_try, rows_try, _ = pb.evaluate_rows(C_try, s_try, jacobian=True)
+            g_try, A_try = pb.stacked_rows(C_try, s_try)
             carried = g_try.size - m - (0 if working is None else len(working))  # rows of bounds held here
             off = float(np.max(np.abs(np.r_[g_try[:m], g_try[g_try.size - carried :]]), initial=0.0))
             if since == _STALLED and off > max(first / 2, _DIVERGED):  # not converging: a shorter step
@@ -1370,9 +1409,9 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
             first, since = min(first, off), since + 1
             if off <= _PROJECTED:
                 if working is not None and pb.bounds.activate_beyond(C_try):  # type: ignore[union-attr]
-                    g_try, rows_try, _ = pb.evaluate_rows(C_try, s_try, jacobian=True)
+                    g_try, A_try = pb.stacked_rows(C_try, s_try)
                     new = g_try.size - X.shape[1]  # the bounds just added: one row each, last
-                    added = np.vstack([r.A for r in rows_try[len(rows_try) - new :]])
+                    added = A_try[g_try.size - new :]
                     X = np.hstack([X, cho_solve_banded((kkt.factor, True), added.T, check_finite=False)])
                     carried = g_try.size - m - len(working)
                     first, since = np.inf, 0
@@ -1381,7 +1420,6 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
                     if merit <= merit_0 + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
                         return C_try, s_try, alpha
                     break
-            A_try = np.vstack([r.A for r in rows_try])
             target = np.r_[
                 g_try[:m], g_try[m : m + held] - (1.0 - alpha) * r_b, g_try[g_try.size - carried :]
             ]
