@@ -136,9 +136,9 @@ _PROJECTED = 1e-12
 #: A trial point's projection is abandoned (its step halved) where this many corrections have
 #: not halved the rows' residual and it is still above :data:`_DIVERGED` [m, rad]. On the
 #: benchmark's 12 hand-position cases at w = 1e-4 such projections stayed at 0.1–1 through all
-#: :data:`_PROJECTIONS` (seed 4, given times: 6 of its 74 trial points, 72 of its 312 row
-#: evaluations); the slowest that converged halved its residual in 4 (0.4 → 0.06, then 1e-13
-#: after 5 more), one rose first (0.03 → 0.05, then 1e-16 after 4 more).
+#: :data:`_PROJECTIONS` (seed 4, given times: 5 of its 59 trial points, 60 of its 312 row
+#: evaluations); the slowest that converged halved its residual in 4 (0.4 → 0.06, then 3e-13
+#: after 5 more), one rose first (0.03 → 0.05, then 2e-16 after 4 more).
 _STALLED = 4
 _DIVERGED = 1e-9
 
