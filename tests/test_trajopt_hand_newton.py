@@ -255,8 +255,13 @@ def test_configurations_at_the_default_weight_equal_the_whole_nlp(arm, monkeypat
     via = [Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]
     goal = {"target": arm.position(QG)} if end == "target" else {"q_goal": QG}
     kwargs = dict(goal, duration=T, knots=20, cost="hand", v_max=None, via=via)
-    fast = min_jerk(arm, Q0, **kwargs)
+    fast = _newton_through_configurations_equals_the_whole_nlp(arm, monkeypatch, qs, kwargs)
     assert fast.info["joint_weight"] == 1e-4
+
+
+def _newton_through_configurations_equals_the_whole_nlp(arm, monkeypatch, qs, kwargs):
+    """Return Newton's answer, checked against IPOPT on the whole NLP (cost, motion, each via)."""
+    fast = min_jerk(arm, Q0, **kwargs)
     assert fast.info["solver"] == "newton" and fast.info["kkt_residual"] <= 1e-7
     _whole_nlp(monkeypatch)
     whole = min_jerk(arm, Q0, **kwargs)
@@ -265,6 +270,7 @@ def test_configurations_at_the_default_weight_equal_the_whole_nlp(arm, monkeypat
     np.testing.assert_allclose(fast.q, whole.q, atol=1e-5)
     for rec, q in zip(fast.info["via"], qs, strict=True):
         np.testing.assert_allclose(fast.at(rec["t"])[0], q, atol=1e-9)
+    return fast
 
 
 IIWA_Q0 = np.array([0.1, 0.5, 0.0, -1.2, 0.0, 0.8, 0.0])
@@ -357,13 +363,5 @@ def test_the_benchmarks_configurations_at_the_default_weight_equal_the_whole_nlp
     times = T * np.arange(1, 6) / 6
     via = [Via.joint(q, t=t) for q, t in zip(qs, times, strict=True)]
     kwargs = dict(target=arm.position(QG), duration=T, knots=50, cost="hand", v_max=None, via=via)
-    fast = min_jerk(arm, Q0, **kwargs)
-    assert fast.info["solver"] == "newton" and fast.info["kkt_residual"] <= 1e-7
-    _whole_nlp(monkeypatch)
-    whole = min_jerk(arm, Q0, **kwargs)
-    assert whole.info["solver"] == "ipopt"
-    assert fast.info["cost"] == pytest.approx(whole.info["cost"], rel=1e-6)
-    np.testing.assert_allclose(fast.q, whole.q, atol=1e-5)
-    for rec, q in zip(fast.info["via"], qs, strict=True):
-        np.testing.assert_allclose(fast.at(rec["t"])[0], q, atol=1e-9)
+    fast = _newton_through_configurations_equals_the_whole_nlp(arm, monkeypatch, qs, kwargs)
     assert fast.info["target_error"] <= 1e-9
