@@ -827,23 +827,44 @@ def _rate_free_times(pb: _Problem, end, hull) -> np.ndarray:
 
 
 def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
-    """Return a configuration (n,) per via point: its own, or a numeric IK of a hand point.
+    """Return a configuration (n,) per via point: its own, or an IK solution of a hand point.
 
-    The IK of a hand via point starts from the previous via point's configuration (q0 first);
-    None when an IK fails.
+    Two candidates per hand via point: the IK nearest to the previous configuration (q0
+    first, the forward pass) and the IK nearest to the next one (the backward pass, from the
+    forward pass's last). The greedy forward pass alone can put a via point near a joint
+    limit from where the next pose lies on another branch (a wrist flip). Of the candidate
+    sequences the one of least Σ_k max_j |q_k+1,j − q_k,j| / v_max,j (the time [s] each move
+    takes at the velocity bound, v_max = 1 rad/s without one) is chosen, by dynamic
+    programming. Every candidate is the IK's verified answer (pose within 1e-10); None when
+    an IK fails.
     """
     from planner.ik import solve_numeric
 
-    out, q_seed = [], pb.q0
+    def ik(v, q_seed):
+        return v.value if v.kind == "q" else np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
+
     try:
+        forward, q_seed = [], pb.q0
         for v in pb.via:
-            q_seed = (
-                v.value if v.kind == "q" else np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
-            )
-            out.append(q_seed)
+            q_seed = ik(v, q_seed)
+            forward.append(q_seed)
+        backward = list(forward)
+        for k in range(len(pb.via) - 2, -1, -1):
+            backward[k] = ik(pb.via[k], backward[k + 1])
     except PlannerError:
         return None
-    return out
+    rate = np.ones(pb.arm.n) if pb.v_max is None else pb.v_max
+    candidates = [[f] if np.array_equal(f, b) else [f, b] for f, b in zip(forward, backward, strict=True)]
+    # cost[c]: the least time to reach candidate c of the current via point, with its path
+    cost, paths = [0.0], [[pb.q0]]
+    for options in candidates:
+        step = [
+            min((cost[i] + float(np.max(np.abs(q - paths[i][-1]) / rate)), i) for i in range(len(cost)))
+            for q in options
+        ]
+        cost = [c for c, _ in step]
+        paths = [[*paths[i], q] for (_, i), q in zip(step, options, strict=True)]
+    return paths[int(np.argmin(cost))][1:]
 
 
 def _joint_guess(pb: _Problem, q_end, configurations):

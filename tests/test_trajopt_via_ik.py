@@ -1,0 +1,81 @@
+"""The via configurations of hand-pose via points: each reproduces its pose, and none jumps a branch.
+
+``_ik_configurations`` (planner/trajopt/min_jerk.py) gives the joint-cost guess and the reduced
+solve their configurations. The truths: the hand by forward kinematics, the joint limits, and
+the Panda's closed-form path following (:func:`planner.ik.panda.follow.follow`) along the
+straight hand path between two via points a few centimetres apart (an approach, a retreat):
+from the chosen configuration it continues without a jump, onto the branch of the chosen next
+configuration. (The greedy choice, each IK nearest to the previous configuration, fails this
+on the reproduced variant: the lift 0.10 m above the grasp lies on another wrist branch.)
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import planner.trajopt.min_jerk  # noqa: F401  (the module: the package exports the function)
+from planner.ik import analytic
+from tests.test_problems_pick_variants import load, panda_variant
+
+min_jerk_module = sys.modules["planner.trajopt.min_jerk"]
+
+
+def _configurations(path):
+    problem = load(path)
+    task = problem.task
+    pb = min_jerk_module._problem(
+        problem.arm, problem.q0, task.target, None, task.duration, task.knots, "hand", "arm",
+        None, None, None, None, 1e-4, list(task.via),
+    )  # fmt: skip
+    return problem.arm, pb, min_jerk_module._ik_configurations(pb)
+
+
+def _check(arm, pb, configurations) -> None:
+    assert configurations is not None and len(configurations) == len(pb.via)
+    ik = analytic(arm)
+    for q, v in zip(configurations, pb.via, strict=True):
+        assert v.kind == "pose" and arm.within_limits(q, tol=0.0)
+        T = arm.fk(q)
+        assert np.linalg.norm(T[:3, 3] - v.value[:3, 3]) < 1e-9
+        assert np.linalg.norm(T[:3, :3] - v.value[:3, :3]) < 1e-9
+    for k in range(len(pb.via) - 1):
+        A, B = pb.via[k].value, pb.via[k + 1].value
+        if np.linalg.norm(A[:3, 3] - B[:3, 3]) > 0.15 or np.linalg.norm(A[:3, :3] - B[:3, :3]) > 1e-9:
+            continue  # not an approach or a retreat: a transfer, no straight path to follow
+        s = np.linspace(0.0, 1.0, 201)
+        Ts = np.repeat(A[None], s.size, axis=0)
+        Ts[:, :3, 3] = A[:3, 3] + s[:, None] * (B[:3, 3] - A[:3, 3])
+        path = ik.follow(Ts, q0=configurations[k])
+        assert np.allclose(path.q[0], configurations[k], atol=1e-9)
+        assert path.info["jumps"] == [], f"via {k} -> {k + 1}: the hand path jumps a branch"
+        end = ik.follow(B[None], q0=configurations[k + 1])
+        assert np.allclose(end.q[0], configurations[k + 1], atol=1e-9)
+        branch = path.extras["branch"][-1, 0]
+        assert branch == end.extras["branch"][0, 0], f"via {k} -> {k + 1}: another branch"
+
+
+def test_the_lift_stays_on_the_grasps_branch(tmp_path):
+    """Approach 0.02 m / retreat 0.10 m: the greedy IK put the lift on another wrist branch.
+
+    (Its grasp had joint 6 at 3.631 rad, 0.12 rad from the limit: the lift's joint 5 went
+    from −0.17 to −2.75 rad.)
+    """
+    arm, pb, configurations = _configurations(panda_variant(tmp_path, approach=0.02, retreat=0.10))
+    _check(arm, pb, configurations)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    approach=st.sampled_from([0.02, 0.04, 0.06, 0.08, 0.10, 0.12]),
+    retreat=st.sampled_from([0.02, 0.04, 0.06, 0.08, 0.10, 0.12]),
+    turn=st.sampled_from([-30.0, -15.0, 0.0, 15.0, 30.0]),
+)
+def test_via_configurations_of_variants(tmp_path, approach, retreat, turn):
+    """Held-out approach, retreat and turn: every configuration on its pose, no jump on the short paths."""
+    variant = panda_variant(tmp_path, approach=approach, retreat=retreat, turn=turn)
+    arm, pb, configurations = _configurations(variant)
+    _check(arm, pb, configurations)
