@@ -19,7 +19,8 @@ from hypothesis import strategies as st
 
 import planner.trajopt.min_jerk  # noqa: F401  (the module: the package exports the function)
 from planner.ik import analytic
-from tests.test_problems_pick_variants import load, panda_variant
+from planner.problems.tasks import optimal
+from tests.test_problems_pick_variants import load, panda_variant, verify
 
 min_jerk_module = sys.modules["planner.trajopt.min_jerk"]
 
@@ -79,3 +80,16 @@ def test_via_configurations_of_variants(tmp_path, approach, retreat, turn):
     variant = panda_variant(tmp_path, approach=approach, retreat=retreat, turn=turn)
     arm, pb, configurations = _configurations(variant)
     _check(arm, pb, configurations)
+
+
+def test_the_guess_ends_near_the_last_via_point(tmp_path):
+    """Approach 0.02 m / retreat 0.08 m: solved (verified) on its 21 knots.
+
+    The guess's end was the IK of the target nearest q0: 2.49 rad of joint 1 from the place
+    configuration, more than its v_max allows in the last 2 s segment; now the IK nearest the
+    place configuration when that one is reached sooner at v_max.
+    """
+    problem = load(panda_variant(tmp_path, approach=0.02, retreat=0.08))
+    traj = optimal(problem, problem.task)
+    assert traj.info["knots_tried"] == [problem.task.knots] == [21]
+    verify(problem, traj)

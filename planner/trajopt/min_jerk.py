@@ -541,8 +541,10 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     previous: dict = {}  # IPOPT: the guess, then each solve of the search warm-starts the next
     model = None  # the joint-cost time Hessian at its optimum: the hand cost's search starts with it
     if pb.solver == "ipopt" and pb.seed is None:
-        q_last = q_end if end is None else end
         configurations = _ik_configurations(pb)
+        q_last = q_end if end is None else end
+        if end is None and configurations:
+            q_last = _nearer_end(pb, q_end, configurations[-1])
         hand = any(v.hand_kind for v in pb.via)
         # the hand cost by Newton's method (times and all) starts from the joint-cost optimum
         # at fixed times: that one's time search would be spent
@@ -865,6 +867,22 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
         cost = [c for c, _ in step]
         paths = [[*paths[i], q] for (_, i), q in zip(step, options, strict=True)]
     return paths[int(np.argmin(cost))][1:]
+
+
+def _nearer_end(pb: _Problem, q_end: np.ndarray, q_via: np.ndarray) -> np.ndarray:
+    """Return the end configuration of the guess: q_end (the IK nearest q0) or the IK nearest q_via.
+
+    The one the last via point's configuration q_via reaches sooner at v_max
+    (max_j |q_j − q_via,j| / v_max,j); q_end when the second IK fails.
+    """
+    from planner.ik import solve_numeric
+
+    try:
+        other = np.asarray(solve_numeric(pb.arm, pb.target, q_via), dtype=float)
+    except PlannerError:
+        return q_end
+    rate = np.ones(pb.arm.n) if pb.v_max is None else pb.v_max
+    return min((q_end, other), key=lambda q: float(np.max(np.abs(q - q_via) / rate)))
 
 
 def _joint_guess(pb: _Problem, q_end, configurations):
