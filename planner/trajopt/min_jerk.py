@@ -541,8 +541,10 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     previous: dict = {}  # IPOPT: the guess, then each solve of the search warm-starts the next
     model = None  # the joint-cost time Hessian at its optimum: the hand cost's search starts with it
     if pb.solver == "ipopt" and pb.seed is None:
-        q_last = q_end if end is None else end
         configurations = _ik_configurations(pb)
+        q_last = q_end if end is None else end
+        if end is None and configurations:
+            q_last = _nearer_end(pb, q_end, configurations[-1])
         hand = any(v.hand_kind for v in pb.via)
         # the hand cost by Newton's method (times and all) starts from the joint-cost optimum
         # at fixed times: that one's time search would be spent
@@ -827,23 +829,60 @@ def _rate_free_times(pb: _Problem, end, hull) -> np.ndarray:
 
 
 def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
-    """Return a configuration (n,) per via point: its own, or a numeric IK of a hand point.
+    """Return a configuration (n,) per via point: its own, or an IK solution of a hand point.
 
-    The IK of a hand via point starts from the previous via point's configuration (q0 first);
-    None when an IK fails.
+    Two candidates per hand via point: the IK nearest to the previous configuration (q0
+    first, the forward pass) and the IK nearest to the next one (the backward pass, from the
+    forward pass's last). The greedy forward pass alone can put a via point near a joint
+    limit from where the next pose lies on another branch (a wrist flip). Of the candidate
+    sequences the one of least Σ_k max_j |q_k+1,j − q_k,j| / v_max,j (the time [s] each move
+    takes at the velocity bound, v_max = 1 rad/s without one) is chosen, by dynamic
+    programming. Every candidate is the IK's verified answer (pose within 1e-10); None when
+    an IK fails.
     """
     from planner.ik import solve_numeric
 
-    out, q_seed = [], pb.q0
+    def ik(v, q_seed):
+        return v.value if v.kind == "q" else np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
+
     try:
+        forward, q_seed = [], pb.q0
         for v in pb.via:
-            q_seed = (
-                v.value if v.kind == "q" else np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
-            )
-            out.append(q_seed)
+            q_seed = ik(v, q_seed)
+            forward.append(q_seed)
+        backward = list(forward)
+        for k in range(len(pb.via) - 2, -1, -1):
+            backward[k] = ik(pb.via[k], backward[k + 1])
     except PlannerError:
         return None
-    return out
+    rate = np.ones(pb.arm.n) if pb.v_max is None else pb.v_max
+    candidates = [[f] if np.array_equal(f, b) else [f, b] for f, b in zip(forward, backward, strict=True)]
+    # cost[c]: the least time to reach candidate c of the current via point, with its path
+    cost, paths = [0.0], [[pb.q0]]
+    for options in candidates:
+        step = [
+            min((cost[i] + float(np.max(np.abs(q - paths[i][-1]) / rate)), i) for i in range(len(cost)))
+            for q in options
+        ]
+        cost = [c for c, _ in step]
+        paths = [[*paths[i], q] for (_, i), q in zip(step, options, strict=True)]
+    return paths[int(np.argmin(cost))][1:]
+
+
+def _nearer_end(pb: _Problem, q_end: np.ndarray, q_via: np.ndarray) -> np.ndarray:
+    """Return the end configuration of the guess: q_end (the IK nearest q0) or the IK nearest q_via.
+
+    The one the last via point's configuration q_via reaches sooner at v_max
+    (max_j |q_j − q_via,j| / v_max,j); q_end when the second IK fails.
+    """
+    from planner.ik import solve_numeric
+
+    try:
+        other = np.asarray(solve_numeric(pb.arm, pb.target, q_via), dtype=float)
+    except PlannerError:
+        return q_end
+    rate = np.ones(pb.arm.n) if pb.v_max is None else pb.v_max
+    return min((q_end, other), key=lambda q: float(np.max(np.abs(q - q_via) / rate)))
 
 
 def _joint_guess(pb: _Problem, q_end, configurations):
