@@ -543,7 +543,7 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     if pb.solver == "ipopt" and pb.seed is None:
         configurations = _ik_configurations(pb)
         q_last = q_end if end is None else end
-        if end is None and configurations:
+        if end is None and configurations and pb.v_max is not None:
             q_last = _nearer_end(pb, q_end, configurations[-1])
         hand = any(v.hand_kind for v in pb.via)
         # the hand cost by Newton's method (times and all) starts from the joint-cost optimum
@@ -873,7 +873,10 @@ def _nearer_end(pb: _Problem, q_end: np.ndarray, q_via: np.ndarray) -> np.ndarra
     """Return the end configuration of the guess: q_end (the IK nearest q0) or the IK nearest q_via.
 
     The one the last via point's configuration q_via reaches sooner at v_max
-    (max_j |q_j − q_via,j| / v_max,j); q_end when the second IK fails.
+    (max_j |q_j − q_via,j| / v_max,j); q_end when the second IK fails. Asked only with a
+    v_max (a last segment too short for q_end at that speed makes the guess infeasible);
+    without one the guess keeps q_end, where the hand-cost Newton path starts from (its
+    benchmark case at seed 0, free times, was declined to IPOPT with the other end).
     """
     from planner.ik import solve_numeric
 
@@ -881,8 +884,7 @@ def _nearer_end(pb: _Problem, q_end: np.ndarray, q_via: np.ndarray) -> np.ndarra
         other = np.asarray(solve_numeric(pb.arm, pb.target, q_via), dtype=float)
     except PlannerError:
         return q_end
-    rate = np.ones(pb.arm.n) if pb.v_max is None else pb.v_max
-    return min((q_end, other), key=lambda q: float(np.max(np.abs(q - q_via) / rate)))
+    return min((q_end, other), key=lambda q: float(np.max(np.abs(q - q_via) / pb.v_max)))
 
 
 def _joint_guess(pb: _Problem, q_end, configurations):
