@@ -25,7 +25,15 @@ try:
 except ImportError:  # no flock (Windows): no lock is taken, none is ever found free
     fcntl = None  # type: ignore[assignment]
 
-__all__ = ["atomic_path", "inside", "FolderLock", "OutputSet", "remove_stale_stages", "STAGE_PREFIX"]
+__all__ = [
+    "atomic_path",
+    "write_reason",
+    "inside",
+    "FolderLock",
+    "OutputSet",
+    "remove_stale_stages",
+    "STAGE_PREFIX",
+]
 
 STAGE_PREFIX = ".planner-tmp-"  # a staging folder in use (or left by a killed run)
 _NEW_PREFIX = ".planner-new-"  # a staging folder before its lock is taken (microseconds)
@@ -220,6 +228,20 @@ def remove_stale_stages(folder) -> list[str]:
         if not os.path.lexists(stage):
             removed.append(stage)
     return removed
+
+
+def write_reason(exc: OSError, path: str) -> str:
+    """Return why writing ``path`` failed: the OS's reason, or the file that stands where a folder must.
+
+    A folder on the path that is a file makes ``os.makedirs`` fail with "File exists" (or the
+    open with "Not a directory"), which names neither the file nor the fault.
+    """
+    folder = os.path.dirname(os.path.abspath(path))
+    while folder and not os.path.exists(folder):
+        folder = os.path.dirname(folder)
+    if folder and not os.path.isdir(folder):
+        return f"{folder} is a file, not a folder"
+    return exc.strerror or " ".join(str(exc).split())[:200] or type(exc).__name__
 
 
 def _new_stage(folder: str) -> tuple[str, int]:

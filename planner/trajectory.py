@@ -15,7 +15,7 @@ import zlib
 
 import numpy as np
 
-from planner._atomic import _signals_held, atomic_path
+from planner._atomic import _signals_held, atomic_path, write_reason
 from planner._checks import (
     MAX_DERIVATIVE,
     MAX_ELEMENTS,
@@ -296,8 +296,7 @@ class Trajectory:
             else:
                 self._save_csv(path, info)
         except OSError as exc:
-            why = exc.strerror or " ".join(str(exc).split())[:200] or type(exc).__name__
-            raise InvalidInput(f"cannot write the trajectory file {path}: {why}") from exc
+            raise InvalidInput(f"cannot write the trajectory file {path}: {write_reason(exc, path)}") from exc
 
     def _save_npz(self, path: str, info: str) -> None:
         arrays = {"t": self.t, "q": self.q, "qd": self.qd, "qdd": self.qdd}

@@ -46,7 +46,7 @@ from typing import NoReturn
 
 import numpy as np
 
-from planner._atomic import atomic_path
+from planner._atomic import atomic_path, write_reason
 from planner._checks import MAX_LENGTH, MIN_LENGTH, as_label, as_path, check_number, check_positive, show
 from planner.collision.quaternion import quaternion, rotation
 from planner.collision.scene import MAX_OBJECTS, MAX_SHAPES, Scene, SceneObject
@@ -545,4 +545,4 @@ def write_scene(scene: Scene, path, *, frame: str = "world") -> None:
         with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as out:
             yaml.dump(data, out, Dumper=dumper, default_flow_style=None, sort_keys=False, width=110)
     except OSError as exc:
-        raise InvalidInput(f"{path}: cannot write the scene: {exc.strerror or exc}") from None
+        raise InvalidInput(f"{path}: cannot write the scene: {write_reason(exc, path)}") from None

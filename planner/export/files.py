@@ -24,32 +24,18 @@ import io
 import json
 import os
 
-from planner._atomic import atomic_path
+from planner._atomic import atomic_path, write_reason
 from planner._checks import as_label, as_path, check_instance
 from planner.errors import InvalidInput
 from planner.export.points import DEFAULT_TOL, QuinticPoints, points
 from planner.trajectory import Trajectory
 
-__all__ = ["joint_trajectory", "write", "write_reason", "CSV_RATE", "FORMATS"]
+__all__ = ["joint_trajectory", "write", "CSV_RATE", "FORMATS"]
 
 #: [Hz] The default rate of a CSV file (Franka's FCI runs at 1 kHz).
 CSV_RATE = 1000.0
 #: The file types :func:`write` takes, by extension.
 FORMATS = (".yaml", ".yml", ".json", ".csv")
-
-
-def write_reason(exc: OSError, path: str) -> str:
-    """Return why writing ``path`` failed: the OS's reason, or the file that stands where a folder must.
-
-    A folder on the path that is a file makes ``os.makedirs`` fail with "File exists" (or the
-    open with "Not a directory"), which names neither the file nor the fault.
-    """
-    folder = os.path.dirname(os.path.abspath(path))
-    while folder and not os.path.exists(folder):
-        folder = os.path.dirname(folder)
-    if folder and not os.path.isdir(folder):
-        return f"{folder} is a file, not a folder"
-    return exc.strerror or " ".join(str(exc).split())[:200] or type(exc).__name__
 
 
 def _names(traj: Trajectory, joint_names) -> list[str]:

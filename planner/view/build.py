@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from planner._atomic import atomic_path
+from planner._atomic import atomic_path, write_reason
 from planner._checks import as_label, as_path, check_instance, check_number
 from planner.errors import InvalidInput
 from planner.robots.arm import Arm
@@ -65,8 +65,6 @@ class View:
             with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as f:
                 f.write(self.html)
         except OSError as exc:
-            from planner.export.files import write_reason
-
             raise InvalidInput(f"cannot write the page {path}: {write_reason(exc, path)}") from exc
         return path
 
