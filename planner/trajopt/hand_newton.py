@@ -737,29 +737,17 @@ class _Problem:
     def stacked_rows(self, C: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return the rows' values g (m + active bounds,) and Jacobian (·, P n) in c, stacked.
 
-        The values and Jacobian of :meth:`evaluate_rows` (``jacobian=True``), by the same
-        arithmetic, written into one array: the line search's projections (:func:`_line_search`).
+        The values and Jacobian of :meth:`evaluate_rows` (``jacobian=True``), from the same
+        :meth:`_row_groups`, written into one array: the line search's projections
+        (:func:`_line_search`), without the per-group records.
         """
         sp, n = self.spline, self.n
         active = [] if self.bounds is None else self.bounds.active
         A = np.zeros((self.size + len(active), sp.P * n))
-        points = []  # per row group: (k, b, q)
-        for (_, _, i), order in zip(self.rows, self.orders, strict=True):
-            k, b = sp.basis(1.0 if i is None else float(s[i]), order)
-            points.append((k, b, b @ C[k : k + 4]))
-        M = len(self.position_rows)
-        if M:
-            P_all, J_all = self.point_jacobian(np.column_stack([points[r][2] for r in self.position_rows]))
         g = np.empty(A.shape[0])
-        m = 0
-        for r, ((kind, value, _), (k, b, q)) in enumerate(zip(self.rows, points, strict=True)):
+        for r, (k, b, _, value, D, _) in enumerate(self._row_groups(C, s)):
             lo, hi = self.offsets[r], self.offsets[r + 1]
-            if kind == "position":
-                g[lo:hi] = P_all[3 * m : 3 * m + 3] - value
-                D = J_all[3 * n * m : 3 * n * (m + 1)].reshape(n, 3).T
-                m += 1
-            else:
-                g[lo:hi], D = q - value, self.eye
+            g[lo:hi] = value
             sp.gather(D[:, None, :] * b[None, :, None], k, out=A[lo:hi])
         if active:
             bounds = self.bounds
@@ -768,6 +756,41 @@ class _Problem:
             for row, (p, j, _) in enumerate(active, start=self.size):
                 A[row] = bounds.jacobian(p, j, n)[0][0]
         return g, A
+
+    def _row_groups(self, C: np.ndarray, s: np.ndarray, lam=None) -> list[tuple]:
+        """Return per row group (k, b, window, g, D, H): its values and derivatives in q at C, s.
+
+        k the interval, b (4,) the basis of its derivative order at its time, window C[k : k + 4],
+        g the row's value, D (rows, n) ∂g/∂q; with ``lam`` (m,), H (n, n) the curvature of the
+        hand position weighted by its multipliers (position rows; else None). The hand
+        positions of every position row in one call of the mapped FK functions.
+        """
+        sp, n = self.spline, self.n
+        points = []  # per row group: (k, b, window, q)
+        for (_, _, i), order in zip(self.rows, self.orders, strict=True):
+            k, b = sp.basis(1.0 if i is None else float(s[i]), order)
+            points.append((k, b, C[k : k + 4], b @ C[k : k + 4]))
+        hand = [points[r][3] for r in self.position_rows]
+        P_all, J_all, H_all = np.zeros(0), np.zeros(0), None
+        if hand and lam is not None:
+            ell = np.column_stack([lam[self.offsets[r] : self.offsets[r] + 3] for r in self.position_rows])
+            P_all, J_all, H_all = self.point(np.column_stack(hand), ell)
+        elif hand:
+            P_all, J_all = self.point_jacobian(np.column_stack(hand))
+        out = []
+        m = 0  # the position rows' index among them
+        for (kind, value, _), (k, b, window, q) in zip(self.rows, points, strict=True):
+            Hp = None
+            if kind == "position":
+                g = P_all[3 * m : 3 * m + 3] - value
+                D = J_all[3 * n * m : 3 * n * (m + 1)].reshape(n, 3).T
+                if H_all is not None:
+                    Hp = H_all[n * n * m : n * n * (m + 1)].reshape(n, n)
+                m += 1
+            else:
+                g, D = q - value, self.eye
+            out.append((k, b, window, g, D, Hp))
+        return out
 
     def evaluate_rows(self, C, s, *, jacobian: bool = False, lam=None, blocks=None, free=None):
         """Return the rows' values at control points C and times s, with their derivatives on request.
@@ -783,31 +806,10 @@ class _Problem:
         free_index = {} if free is None else {int(i): j for j, i in enumerate(np.nonzero(free)[0])}
         m_s = len(free_index)
         H_cs, H_ss = np.zeros((sp.P * n, m_s)), np.zeros((m_s, m_s))
-        points = []  # per row group: (k, b, window, q)
-        for (_, _, i), order in zip(self.rows, self.orders, strict=True):
-            k, b = sp.basis(1.0 if i is None else float(s[i]), order)
-            points.append((k, b, C[k : k + 4], b @ C[k : k + 4]))
-        hand = [points[r][3] for r in self.position_rows]
-        M = len(hand)
-        P_all, J_all, H_all = np.zeros(0), np.zeros(0), None
-        if M and lam is not None:
-            ell = np.column_stack([lam[self.offsets[r] : self.offsets[r] + 3] for r in self.position_rows])
-            P_all, J_all, H_all = self.point(np.column_stack(hand), ell)
-        elif M:
-            P_all, J_all = self.point_jacobian(np.column_stack(hand))
         values = []
-        for r, ((kind, value, i), order, (k, b, window, q)) in enumerate(
-            zip(self.rows, self.orders, points, strict=True)
+        for r, ((_, _, i), order, (k, b, window, g, D, Hp)) in enumerate(
+            zip(self.rows, self.orders, self._row_groups(C, s, lam), strict=True)
         ):
-            Hp = None
-            if kind == "position":
-                m = self.position_rows.index(r)
-                g = P_all[3 * m : 3 * m + 3] - value
-                D = J_all[3 * n * m : 3 * n * (m + 1)].reshape(n, 3).T
-                if H_all is not None:
-                    Hp = H_all[n * n * m : n * n * (m + 1)].reshape(n, n)
-            else:
-                g, D = q - value, self.eye
             values.append(g)
             if not jacobian and lam is None:
                 continue
