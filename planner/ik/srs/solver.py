@@ -425,9 +425,7 @@ class SrsIK:
         if self._polisher.pose_error(T, q)[0] <= SOLUTION_TOL:
             return q
         p, _ = self._polisher.polish(T, q)
-        if self._polisher.pose_error(T, p)[0] <= SOLUTION_TOL and self._passes(T[None], p[None, None])[0, 0]:
-            return p
-        return q
+        return p if self._solves(T, p) else q
 
     def _nearest(self, T, ref, w, *, window=None):
         """(q, b, ψ) of :meth:`nearest`; ``window`` = (lo, hi) restricts ψ (and skips the descent).
