@@ -353,9 +353,7 @@ def family_seeds(
         c -= float(sense[held] @ at[held])
         free &= ~held
     idx = np.flatnonzero(free)
-    s = sense[idx]
-    lo = np.minimum(s * lower[idx], s * upper[idx])
-    hi = np.maximum(s * lower[idx], s * upper[idx])
+    s, lo, hi = _phi_ranges(idx, sense, lower, upper)
     out = []
     for k in _turns(c, lo, hi):
         goal = c + 2.0 * math.pi * k
@@ -376,6 +374,12 @@ def family_seeds(
             y[idx] = s * p
             out.append(y)
     return out
+
+
+def _phi_ranges(idx: np.ndarray, sense: np.ndarray, lower: np.ndarray, upper: np.ndarray):
+    """Return (s, lo, hi): the signs s_j and the ranges [lo, hi] of φ_j = s_j θ_j of the joints ``idx``."""
+    s = sense[idx]
+    return s, np.minimum(s * lower[idx], s * upper[idx]), np.maximum(s * lower[idx], s * upper[idx])
 
 
 def _turns(c: float, lo: np.ndarray, hi: np.ndarray) -> range:
@@ -436,9 +440,7 @@ def landings(
     base = x.copy()
     base[_even_between(A)] = 0.0
     idx = np.flatnonzero(A)
-    s = sense[idx]
-    lo = np.minimum(s * lower[idx], s * upper[idx])
-    hi = np.maximum(s * lower[idx], s * upper[idx])
+    s, lo, hi = _phi_ranges(idx, sense, lower, upper)
     cells = [
         lo[j] + spacing * (0.5 + np.arange(max(1, round((hi[j] - lo[j]) / spacing))))
         for j in range(idx.size - 1)

@@ -127,6 +127,14 @@ _LANDED = 6  # at most this many distinct landings are solved (_landed) ...
 _LANDED_TRIED = 16  # ... of at most this many tried
 
 
+def _apart(rows: np.ndarray, known: np.ndarray, tol: float) -> np.ndarray:
+    """Return the rows (k, 7) farther than ``tol`` in some joint from every row of ``known`` (m, 7)."""
+    if not len(rows) or not len(known):
+        return rows
+    gap = np.abs(rows[:, None, :] - known[None, :, :]).max(axis=2).min(axis=1)
+    return rows[gap > tol]
+
+
 def _plain(x, n: int) -> np.ndarray | None:
     """Return x when it is already a finite float64 ndarray of shape (n,), else None (to be checked)."""
     if type(x) is np.ndarray and x.shape == (n,) and x.dtype == np.float64 and np.isfinite(x).all():
@@ -619,9 +627,7 @@ class NearIK:
                 more = np.clip(wide.solve(T, t), self.lower, self.upper)
             except (InvalidInput, SolverError):
                 more = np.zeros((0, 7))
-            if len(rows) and len(more):  # those the ideal arm has too were polished already
-                gap = np.abs(more[:, None, :] - rows[None, :, :]).max(axis=2).min(axis=1)
-                more = more[gap > _SAME]
+            more = _apart(more, rows, _SAME)  # those the ideal arm has too were polished already
             out = self._polished(T, np.concatenate([out, more]), thorough=True) if len(more) else out
         return out
 
@@ -638,7 +644,7 @@ class NearIK:
         """
         if self._hold is None:
             return np.zeros((0, 7))
-        eps = max(_FOLD_STEP, _FOLD_GAIN * self.deviation)
+        eps = self._fold_step()
         value = float(t)
         for side in (value - eps, value + eps):
             if not self.lower[self._hold] <= side <= self.upper[self._hold]:
@@ -650,11 +656,12 @@ class NearIK:
             if len(beside) > len(rows):
                 beside = np.array(beside, dtype=float)
                 beside[:, self._hold] = value
-                if len(rows):
-                    gap = np.abs(beside[:, None, :] - rows[None, :, :]).max(axis=2).min(axis=1)
-                    beside = beside[gap > _FOLD_SAME]
-                return beside
+                return _apart(beside, rows, _FOLD_SAME)
         return self._nearest_feasible(T, value) if not len(rows) else np.zeros((0, 7))
+
+    def _fold_step(self) -> float:
+        """Return ε [rad]: how far beside t solve asks the ideal arm for a fold's rows, max(1e-9, 100 δ)."""
+        return max(_FOLD_STEP, _FOLD_GAIN * self.deviation)
 
     def _nearest_feasible(self, T: np.ndarray, t: float) -> np.ndarray:
         """Return the ideal arm's rows at its feasible parameter nearest t, the parameter set to t: (k, 7).
@@ -701,7 +708,7 @@ class NearIK:
         # and the ideal arm's just beside t (across a fold, _across_fold), the parameter put at t
         sources = [] if ok.all() else [(self._widened(), ts)]
         if self._hold is not None and not ok.all():
-            eps = max(_FOLD_STEP, _FOLD_GAIN * self.deviation)
+            eps = self._fold_step()
             lo, hi = self.lower[self._hold], self.upper[self._hold]
             sources += [(self.ideal, np.clip(ts - eps, lo, hi)), (self.ideal, np.clip(ts + eps, lo, hi))]
         if self._hold is not None and not ok.any(axis=1).all():
