@@ -75,6 +75,7 @@ from planner.timing.retime import (
     _piece,
     _position_excess,
     _segment_errors,
+    _segment_steps,
     _solve,
     _solve_once,
     _spline_derivatives,
@@ -395,8 +396,7 @@ class _Timing:
         ds = np.diff(grid)
         self.s, self.sd = grid, sd
         self.sdd = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
-        with np.errstate(over="ignore"):
-            steps = 2.0 * ds / (sd[:-1] + sd[1:])
+        steps = _segment_steps(grid, sd)
         self.t = np.concatenate([[0.0], np.cumsum(steps)])
         self.T = float(self.t[-1])
         pieces = grid[:-1] * steps + sd[:-1] * steps**2 / 2.0 + self.sdd * steps**3 / 6.0

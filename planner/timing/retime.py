@@ -357,8 +357,7 @@ def _sample(spline, grid: np.ndarray, sd: np.ndarray, dt: float):
     """
     ds = np.diff(grid)
     sdd = (sd[1:] ** 2 - sd[:-1] ** 2) / (2.0 * ds)
-    with np.errstate(over="ignore"):
-        t_grid = np.concatenate([[0.0], np.cumsum(2.0 * ds / (sd[:-1] + sd[1:]))])
+    t_grid = np.concatenate([[0.0], np.cumsum(_segment_steps(grid, sd))])
     T = t_grid[-1]
     check_samples(T, "retimed path", dt=dt)
     # T / round(T / dt) may be below dt: never below MIN_DT (a Trajectory's least step)
@@ -655,7 +654,7 @@ def _solve(
                 raise
             return (*best, solves)  # toppra fails on a refined grid: the best grid solved stands
         ratios, change = _segment_errors(spline, grid, sd, v_max, a_max)
-        dilated = _duration(grid, sd) * max(1.0, float(np.max(ratios)))
+        dilated = float(np.sum(_segment_steps(grid, sd))) * max(1.0, float(np.max(ratios)))
         if solves == 1 or dilated < best_time:
             best, best_time = (grid, sd, ratios), dilated
         # the first grid's overshoot is dilated away when small, a refined grid's only when tiny
@@ -665,13 +664,13 @@ def _solve(
         grid = _refine(grid, ratios, change, spline.cspl.x[1:-1])
 
 
-def _duration(grid: np.ndarray, sd: np.ndarray) -> float:
-    """Return the duration [s] of the constant-path-acceleration timing through (s_i, ṡ_i).
+def _segment_steps(grid: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """Return the segments' durations Δt_i = 2Δs_i / (ṡ_i + ṡ_{i+1}) [s] of the timing through (s_i, ṡ_i).
 
-    T = Σ_i 2Δs_i / (ṡ_i + ṡ_{i+1}).
+    Constant path acceleration on each segment; inf on a segment at rest at both ends.
     """
     with np.errstate(over="ignore", divide="ignore"):
-        return float(np.sum(2.0 * np.diff(grid) / (sd[:-1] + sd[1:])))
+        return 2.0 * np.diff(grid) / (sd[:-1] + sd[1:])
 
 
 def _position_excess(q: np.ndarray, limits) -> float | None:
