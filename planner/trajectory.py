@@ -28,6 +28,7 @@ from planner._checks import (
     as_times,
     check_instance,
     check_number,
+    check_positive,
     file_problem,
 )
 from planner.errors import InvalidInput, PlannerError
@@ -126,7 +127,7 @@ class Trajectory:
 
         ``cubic`` must be the KnotStates (a transcription Solution) of n joints over
         [0, t[-1] − t[0]] that reproduce the samples (q, qd, qdd to 10⁻⁹ (1 + their largest
-        magnitude)).
+        magnitude)), evaluated at the sample times by :func:`_cubic_states`.
         """
         check_instance(
             cubic,
@@ -135,14 +136,18 @@ class Trajectory:
             "a planner.trajopt.transcription.Solution (a planner.polynomial.KnotStates) or None",
         )
         K = np.shape(cubic.q)[0] if np.ndim(cubic.q) == 2 else 0
-        for key, rows in (("q", K), ("qd", K), ("qdd", K), ("jerk", K - 1)):
-            as_matrix(getattr(cubic, key), (rows, self.n), f"cubic.{key}", bound=MAX_DERIVATIVE)
+        states = [
+            as_matrix(
+                getattr(cubic, key), (rows, self.n), f"cubic.{key}", bound=MAX_DERIVATIVE, cap=MAX_SAMPLES
+            )
+            for key, rows in (("q", K), ("qd", K), ("qdd", K), ("jerk", K - 1))
+        ]
         if K < 2:
             raise InvalidInput("cubic: expected at least two knots")
-        T = float(cubic.duration)
+        T = check_positive(cubic.duration, "cubic.duration [s]", max=MAX_MAGNITUDE)
         if not abs(T - self.duration) <= 1e-9 * max(1.0, self.duration):
             raise InvalidInput(f"cubic: its duration {T:.12g} s is not the samples' {self.duration:.12g} s")
-        for key, value in zip(("q", "qd", "qdd"), cubic.sample(self.t - self.t[0])[:3], strict=True):
+        for key, value in zip(("q", "qd", "qdd"), _cubic_states(*states, T, self.t - self.t[0]), strict=True):
             sampled = getattr(self, key)
             err = float(np.max(np.abs(value - sampled)))
             if not err <= 1e-9 * (1.0 + float(np.max(np.abs(sampled)))):
@@ -574,6 +579,29 @@ def _as_joint_names(names, n: int) -> tuple[str, ...]:
     if len(set(out)) != n:
         raise InvalidInput(f"joint_names: expected distinct names, got {list(out)}")
     return out
+
+
+def _cubic_states(q, qd, qdd, jerk, T: float, t: np.ndarray):
+    """Return q, q̇, q̈ (M, n) at times t (M,) [s] of the C² cubic of knot states (K, n), jerk (K − 1, n).
+
+    The cubic of :meth:`planner.polynomial.PiecewisePolynomial.from_knot_states` (K uniform
+    knots t_k = k T / (K − 1); on interval k, q_k + q̇_k τ + q̈_k τ²/2 + u_k τ³/6 with
+    τ = t − t_k, the last interval about the end knot, τ ≤ 0), t clipped to [0, T], at
+    the later interval on a knot: :meth:`~planner.polynomial.KnotStates.sample`'s values,
+    without building the polynomial (its checks repeat those made on the knot states).
+    """
+    K = q.shape[0]
+    knots = np.linspace(0.0, T, K)
+    t = np.clip(t, 0.0, T)
+    k = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, K - 2)
+    o = np.where(k < K - 2, k, K - 1)  # the knot each interval is expanded about
+    tau = (t - knots[o])[:, None]
+    u, a = jerk[k], qdd[o]
+    return (
+        q[o] + tau * (qd[o] + tau * (a / 2.0 + tau * u / 6.0)),
+        qd[o] + tau * (a + tau * u / 2.0),
+        a + tau * u,
+    )
 
 
 def _as_info(info) -> dict:

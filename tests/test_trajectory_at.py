@@ -11,8 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import planner as pl
+from planner.polynomial import KnotStates
 from planner.trajopt import min_jerk
 
 HOAP_Q0 = np.array([0.3, 0.2, 0.1, 0.8])
@@ -111,6 +114,44 @@ def test_a_cubic_that_is_not_the_samples_is_refused():
         pl.Trajectory(opt.t * 2, opt.q, qd=opt.qd, qdd=opt.qdd, cubic=opt.cubic)
     with pytest.raises(pl.InvalidInput, match="^cubic: expected a planner.trajopt.transcription.Solution"):
         pl.Trajectory(opt.t, opt.q, cubic={"q": opt.q})
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    K=st.integers(2, 9),
+    n=st.integers(1, 3),
+    T=st.floats(1e-3, 1e3),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_the_cubic_check_evaluates_the_knot_states_cubic(K, n, T, seed):
+    """The check's own evaluation (_cubic_states) is KnotStates.sample's, on and between the knots.
+
+    On the knots (where it takes the later interval), at random times, and beyond the
+    ends (clipped to [0, T]); and a Trajectory of the cubic's samples keeps it, while one
+    whose q moves by 1e-6 (relative) at one random sample is refused.
+    """
+    from planner.trajectory import _cubic_states
+
+    rng = np.random.default_rng(seed)
+    q, qd, qdd = rng.normal(size=(3, K, n))
+    jerk = rng.normal(size=(K - 1, n)) * (K - 1) / T
+    states = KnotStates(q, qd, qdd, jerk, T)
+    t = np.unique(np.concatenate([np.linspace(0.0, T, K), rng.uniform(0.0, T, 20)]))
+    for got, want in zip(_cubic_states(q, qd, qdd, jerk, T, t), states.sample(t)[:3], strict=True):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * (1.0 + np.max(np.abs(want))))
+    beyond = np.array([-1.0, 2.0 * T])
+    for got, want in zip(
+        _cubic_states(q, qd, qdd, jerk, T, beyond), states.sample([0.0, T])[:3], strict=True
+    ):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * (1.0 + np.max(np.abs(want))))
+    t = np.linspace(0.0, T, 3 * (K - 1) + 1)  # on and between the knots, steps ≥ a Trajectory's least
+    samples = states.sample(t)
+    traj = pl.Trajectory(t, samples[0], qd=samples[1], qdd=samples[2], cubic=states)
+    assert traj.cubic is states
+    moved = samples[0].copy()
+    moved[rng.integers(len(t)), rng.integers(n)] += 1e-6 * (1.0 + np.max(np.abs(moved)))
+    with pytest.raises(pl.InvalidInput, match="cubic: its q differs"):
+        pl.Trajectory(t, moved, qd=samples[1], qdd=samples[2], cubic=states)
 
 
 # -- sampled trajectories ---------------------------------------------------------------
