@@ -149,8 +149,8 @@ class Trajectory:
             raise InvalidInput(f"cubic: its duration {T:.12g} s is not the samples' {self.duration:.12g} s")
         for key, value in zip(("q", "qd", "qdd"), _cubic_states(*states, T, self.t - self.t[0]), strict=True):
             sampled = getattr(self, key)
-            err = float(np.max(np.abs(value - sampled)))
-            if not err <= 1e-9 * (1.0 + float(np.max(np.abs(sampled)))):
+            err = float(np.max(np.abs(np.subtract(value, sampled, out=value), out=value)))
+            if not err <= 1e-9 * (1.0 + max(float(np.max(sampled)), -float(np.min(sampled)))):
                 raise InvalidInput(f"cubic: its {key} differs from the samples' by {err:.3g}")
         return cubic
 
@@ -596,12 +596,20 @@ def _cubic_states(q, qd, qdd, jerk, T: float, t: np.ndarray):
     k = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, K - 2)
     o = np.where(k < K - 2, k, K - 1)  # the knot each interval is expanded about
     tau = (t - knots[o])[:, None]
-    u, a = jerk[k], qdd[o]
-    return (
-        q[o] + tau * (qd[o] + tau * (a / 2.0 + tau * u / 6.0)),
-        qd[o] + tau * (a + tau * u / 2.0),
-        a + tau * u,
-    )
+    u, a, v = jerk[k], qdd[o], qd[o]
+    w = tau * u
+    acceleration = w + a
+    velocity = w / 2.0
+    velocity += a
+    velocity *= tau
+    velocity += v
+    w /= 6.0  # then w = q_o + τ (q̇_o + τ (q̈_o / 2 + τ u / 6)), in place
+    w += a / 2.0
+    w *= tau
+    w += v
+    w *= tau
+    w += q[o]
+    return w, velocity, acceleration
 
 
 def _as_info(info) -> dict:

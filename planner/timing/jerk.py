@@ -129,7 +129,8 @@ def _stream_ratios(q: np.ndarray, dt: float, v_max, a_max, j_max) -> tuple[np.nd
     acceleration band a_k ≤ r (V − v_{k−1}), r = J / A, and its mirror (module docstring;
     :func:`_band_dilation`): ≤ 1 within it (a_k ≤ A is the acceleration ratio's).
     Computed joint by joint along time (arrays (n, N + 1)): a (7,) limit broadcast along
-    the short axis of (N + 1, 7) arrays is an order of magnitude slower in NumPy.
+    the short axis of (N + 1, 7) arrays is an order of magnitude slower in NumPy, and so is
+    a reduction along either axis of them; in place where an array is not needed again.
     """
     qt = np.ascontiguousarray(q.T)
     v_max, a_max, j_max = v_max[:, None], a_max[:, None], j_max[:, None]
@@ -139,33 +140,42 @@ def _stream_ratios(q: np.ndarray, dt: float, v_max, a_max, j_max) -> tuple[np.nd
     a = np.zeros_like(v)  # a_{−1} … a_N
     np.subtract(v[:, 1:], v[:, :-1], out=a[:, 1:])
     a /= dt
-    j = np.diff(a, axis=1) / dt
+    work = np.empty_like(qt)  # (n, N + 1); qt may be a view of q (n = 1)
+    np.subtract(a[:, 1:], a[:, :-1], out=work)
+    work /= dt
+    ratio_j = np.max(np.divide(np.abs(work, out=work), j_max, out=work), axis=0)
     v_prev, v, a = v[:, :-1], v[:, 1:], a[:, 1:]
-    rate = j_max / a_max
-    band = np.max(
-        np.maximum(_band_dilation(a, v_prev, rate, v_max), _band_dilation(-a, -v_prev, rate, v_max)), axis=0
-    )
-    return (
-        np.max(np.abs(v) / v_max, axis=0),
-        np.max(np.abs(a) / a_max, axis=0),
-        np.max(np.abs(j) / j_max, axis=0),
-        band,
-    )
+    band = np.max(_band_dilation(a, v_prev, j_max / a_max, v_max), axis=0)
+    ratio_v = np.max(np.divide(np.abs(v, out=work), v_max, out=work), axis=0)
+    ratio_a = np.max(np.divide(np.abs(a, out=work), a_max, out=work), axis=0)
+    return ratio_v, ratio_a, ratio_j, band
 
 
 def _band_dilation(a: np.ndarray, v_prev: np.ndarray, rate: np.ndarray, v_max: np.ndarray) -> np.ndarray:
-    """Return the least dilation k ≥ 0 with a / k² ≤ r (V − v_{k−1} / k): the band's, per sample and joint.
+    """Return k² (n, N + 1), k ≥ 0 the least dilation that brings a_k within the band, per sample and joint.
 
-    A dilation t → k t scales a_k by 1/k² and v_{k−1} by 1/k, so the band a_k ≤ r (V − v_{k−1})
-    holds from the positive root of r V k² − r v_{k−1} k − a_k = 0 on (0 where a_k ≤ 0: the
-    band holds for any k ≥ |v_{k−1}| / V, the velocity ratio's). k ≤ 1 within the band. Its
+    The band is a_k ≤ r (V − v_{k−1}) and its mirror −a_k ≤ r (V + v_{k−1}). A dilation
+    t → k t scales a_k by 1/k² and v_{k−1} by 1/k, so for a_k > 0 the band holds from the
+    positive root of r V k² − r v_{k−1} k − a_k = 0 on, and for a_k < 0 the mirror's, the
+    same root with (−a_k, −v_{k−1}): with σ = sign a_k,
+    k = (r σ v_{k−1} + √((r σ v_{k−1})² + 4 r V |a_k|)) / (2 r V), 0 where a_k = 0 (the band
+    holds for any k ≥ |v_{k−1}| / V, the velocity ratio's). k ≤ 1 within the band. Its
     square is the band entry of :func:`_stream_ratios`, so that √ of it is the dilation the
     repair needs: held out (A / J up to 2.4 s, r V ~ 0.3 rad/s² ≪ A = 24), an excess 0.1
     rad/s² over the band is 1.004 relative to A, and 30 dilations by √1.004 did not remove it.
     """
     rv = rate * v_max
-    root = rate * v_prev + np.sqrt((rate * v_prev) ** 2 + 4.0 * rv * np.maximum(a, 0.0))
-    return np.where(a > 0.0, root / (2.0 * rv), 0.0) ** 2
+    sign = np.sign(a)
+    size = np.multiply(a, sign)  # |a_k|
+    size *= 4.0 * rv
+    root = np.multiply(v_prev, sign, out=sign)  # σ v_{k−1}
+    root *= rate
+    k = np.multiply(root, root)
+    k += size
+    np.sqrt(k, out=k)
+    k += root
+    k /= 2.0 * rv
+    return np.square(k, out=k)
 
 
 def _knot_states(t: np.ndarray, q: np.ndarray) -> KnotStates:
