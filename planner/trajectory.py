@@ -595,8 +595,8 @@ def _cubic_states(q, qd, qdd, jerk, T: float, t: np.ndarray):
     t = np.clip(t, 0.0, T)
     k = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, K - 2)
     o = np.where(k < K - 2, k, K - 1)  # the knot each interval is expanded about
-    tau = (t - knots[o])[:, None]
-    u, a, v = jerk[k], qdd[o], qd[o]
+    tau = np.repeat(t - knots[o], q.shape[1]).reshape(len(t), -1)  # (M, n): a (M, 1) broadcast is slower
+    u, a, v = np.take(jerk, k, axis=0), np.take(qdd, o, axis=0), np.take(qd, o, axis=0)
     w = tau * u
     acceleration = w + a
     velocity = w / 2.0
@@ -608,7 +608,7 @@ def _cubic_states(q, qd, qdd, jerk, T: float, t: np.ndarray):
     w *= tau
     w += v
     w *= tau
-    w += q[o]
+    w += np.take(q, o, axis=0)
     return w, velocity, acceleration
 
 
