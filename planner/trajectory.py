@@ -38,6 +38,10 @@ from planner.robots.arm import Arm
 
 __all__ = ["Trajectory"]
 
+_BLOCK = (
+    1024  # samples per block of the cubic check: (1024, n) temporaries come from the heap, not fresh pages
+)
+
 
 class Trajectory:
     """A trajectory sampled at times ``t``.
@@ -147,9 +151,14 @@ class Trajectory:
         T = check_positive(cubic.duration, "cubic.duration [s]", max=MAX_MAGNITUDE)
         if not abs(T - self.duration) <= 1e-9 * max(1.0, self.duration):
             raise InvalidInput(f"cubic: its duration {T:.12g} s is not the samples' {self.duration:.12g} s")
-        for key, value in zip(("q", "qd", "qdd"), _cubic_states(*states, T, self.t - self.t[0]), strict=True):
+        keys, times, errors = ("q", "qd", "qdd"), self.t - self.t[0], np.zeros(3)
+        for start in range(0, len(times), _BLOCK):
+            block = slice(start, start + _BLOCK)
+            for i, value in enumerate(_cubic_states(*states, T, times[block])):
+                value -= getattr(self, keys[i])[block]
+                errors[i] = max(errors[i], float(np.max(np.abs(value, out=value))))
+        for key, err in zip(keys, errors, strict=True):
             sampled = getattr(self, key)
-            err = float(np.max(np.abs(np.subtract(value, sampled, out=value), out=value)))
             if not err <= 1e-9 * (1.0 + max(float(np.max(sampled)), -float(np.min(sampled)))):
                 raise InvalidInput(f"cubic: its {key} differs from the samples' by {err:.3g}")
         return cubic

@@ -120,7 +120,7 @@ def test_a_cubic_that_is_not_the_samples_is_refused():
 @given(
     K=st.integers(2, 9),
     n=st.integers(1, 3),
-    T=st.floats(1e-3, 1e3),
+    T=st.floats(0.05, 1e3),
     seed=st.integers(0, 2**32 - 1),
 )
 def test_the_cubic_check_evaluates_the_knot_states_cubic(K, n, T, seed):
@@ -128,7 +128,8 @@ def test_the_cubic_check_evaluates_the_knot_states_cubic(K, n, T, seed):
 
     On the knots (where it takes the later interval), at random times, and beyond the
     ends (clipped to [0, T]); and a Trajectory of the cubic's samples keeps it, while one
-    whose q moves by 1e-6 (relative) at one random sample is refused.
+    whose q moves by 1e-6 (relative) at one random sample (in any of the check's blocks
+    of 1024 samples) is refused.
     """
     from planner.trajectory import _cubic_states
 
@@ -144,7 +145,7 @@ def test_the_cubic_check_evaluates_the_knot_states_cubic(K, n, T, seed):
         _cubic_states(q, qd, qdd, jerk, T, beyond), states.sample([0.0, T])[:3], strict=True
     ):
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * (1.0 + np.max(np.abs(want))))
-    t = np.linspace(0.0, T, 3 * (K - 1) + 1)  # on and between the knots, steps ≥ a Trajectory's least
+    t = np.linspace(0.0, T, 2400 * (K - 1) + 1)  # on and between the knots, in several blocks of the check
     samples = states.sample(t)
     traj = pl.Trajectory(t, samples[0], qd=samples[1], qdd=samples[2], cubic=states)
     assert traj.cubic is states
