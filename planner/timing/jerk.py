@@ -128,31 +128,33 @@ def _stream_ratios(q: np.ndarray, dt: float, v_max, a_max, j_max) -> tuple[np.nd
     The band entry is k², k the least time dilation that brings a_k within libfranka's
     acceleration band a_k ≤ r (V − v_{k−1}), r = J / A, and its mirror (module docstring;
     :func:`_band_dilation`): ≤ 1 within it (a_k ≤ A is the acceleration ratio's).
-    Computed joint by joint along time (arrays (n, N + 1)): a (7,) limit broadcast along
-    the short axis of (N + 1, 7) arrays is an order of magnitude slower in NumPy, and so is
-    a reduction along either axis of them; in place where an array is not needed again.
+    Computed joint by joint along time, each joint's differences (N + 2,) reused for the
+    next: a (7,) limit broadcast along the short axis of (N + 1, 7) arrays, or a reduction
+    along either axis of them, is an order of magnitude slower in NumPy, and (N + 1, 7)
+    temporaries come from fresh pages, (N + 1,) ones from the heap.
     """
-    qt = np.ascontiguousarray(q.T)
-    v_max, a_max, j_max = v_max[:, None], a_max[:, None], j_max[:, None]
-    v = np.zeros((qt.shape[0], qt.shape[1] + 1))  # v_{−1} … v_N
-    np.subtract(qt[:, 1:], qt[:, :-1], out=v[:, 2:])
-    v /= dt
-    a = np.zeros_like(v)  # a_{−1} … a_N
-    np.subtract(v[:, 1:], v[:, :-1], out=a[:, 1:])
-    a /= dt
-    work = np.empty_like(qt)  # (n, N + 1); qt may be a view of q (n = 1)
-    np.subtract(a[:, 1:], a[:, :-1], out=work)
-    work /= dt
-    ratio_j = np.max(np.divide(np.abs(work, out=work), j_max, out=work), axis=0)
-    v_prev, v, a = v[:, :-1], v[:, 1:], a[:, 1:]
-    band = np.max(_band_dilation(a, v_prev, j_max / a_max, v_max), axis=0)
-    ratio_v = np.max(np.divide(np.abs(v, out=work), v_max, out=work), axis=0)
-    ratio_a = np.max(np.divide(np.abs(a, out=work), a_max, out=work), axis=0)
-    return ratio_v, ratio_a, ratio_j, band
+    ratios = np.zeros((4, len(q)))
+    v = np.zeros(len(q) + 1)  # v_{−1} … v_N
+    a = np.zeros(len(q) + 1)  # a_{−1} … a_N
+    work = np.empty(len(q))
+    for joint in range(q.shape[1]):
+        x = q[:, joint]
+        np.subtract(x[1:], x[:-1], out=v[2:])
+        v[2:] /= dt
+        np.subtract(v[1:], v[:-1], out=a[1:])
+        a[1:] /= dt
+        np.subtract(a[1:], a[:-1], out=work)
+        work /= dt
+        V, A, J = v_max[joint], a_max[joint], j_max[joint]
+        np.maximum(ratios[2], np.divide(np.abs(work, out=work), J, out=work), out=ratios[2])
+        np.maximum(ratios[3], _band_dilation(a[1:], v[:-1], J / A, V), out=ratios[3])
+        np.maximum(ratios[0], np.divide(np.abs(v[1:], out=work), V, out=work), out=ratios[0])
+        np.maximum(ratios[1], np.divide(np.abs(a[1:], out=work), A, out=work), out=ratios[1])
+    return tuple(ratios)
 
 
 def _band_dilation(a: np.ndarray, v_prev: np.ndarray, rate: np.ndarray, v_max: np.ndarray) -> np.ndarray:
-    """Return k² (n, N + 1), k ≥ 0 the least dilation that brings a_k within the band, per sample and joint.
+    """Return k² (N + 1,), k ≥ 0 the least dilation that brings a_k within the band, per sample of a joint.
 
     The band is a_k ≤ r (V − v_{k−1}) and its mirror −a_k ≤ r (V + v_{k−1}). A dilation
     t → k t scales a_k by 1/k² and v_{k−1} by 1/k, so for a_k > 0 the band holds from the
@@ -217,19 +219,23 @@ def _polynomial_ratios(knots: KnotStates, dt: float, v_max, a_max, j_max, limits
     largest of the steps' exact ranges (:func:`cubic_range`) beyond the position limits,
     on the steps whose samples come within a step's travel of one (None without limits).
     """
-    qd, qdd, u = (np.ascontiguousarray(x.T) for x in (knots.qd, knots.qdd, knots.jerk))  # (n, ·)
-    speed = np.maximum(np.abs(qd[:, :-1]), np.abs(qd[:, 1:]))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tau = -qdd[:, :-1] / u
-        vertex = np.where((tau > 0.0) & (tau < dt), np.abs(qd[:, :-1] - qdd[:, :-1] * tau / 2.0), 0.0)
-    ratio_v = np.max(np.maximum(speed, vertex) / v_max[:, None], axis=0)
-    ratio_a = np.max(np.maximum(np.abs(qdd[:, :-1]), np.abs(qdd[:, 1:])) / a_max[:, None], axis=0)
-    ratio_j = np.max(np.abs(u) / j_max[:, None], axis=0)
+    ratio_v, ratio_a, ratio_j = np.zeros((3, len(knots.jerk)))
+    near = np.zeros(len(knots.jerk), dtype=bool)
+    q = knots.q
+    for joint in range(q.shape[1]):  # joint by joint along time, as _stream_ratios
+        qd, qdd, u = knots.qd[:, joint], knots.qdd[:, joint], knots.jerk[:, joint]
+        speed = np.maximum(np.abs(qd[:-1]), np.abs(qd[1:]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = -qdd[:-1] / u
+            vertex = np.where((tau > 0.0) & (tau < dt), np.abs(qd[:-1] - qdd[:-1] * tau / 2.0), 0.0)
+        np.maximum(ratio_v, np.maximum(speed, vertex) / v_max[joint], out=ratio_v)
+        np.maximum(ratio_a, np.maximum(np.abs(qdd[:-1]), np.abs(qdd[1:])) / a_max[joint], out=ratio_a)
+        np.maximum(ratio_j, np.abs(u) / j_max[joint], out=ratio_j)
+        if limits is not None:
+            reach = (speed + (np.abs(qdd[:-1]) + np.abs(u) * dt) * dt) * dt  # |q(τ) − q_k| on the step
+            near |= (q[:-1, joint] + reach > limits[1][joint]) | (q[:-1, joint] - reach < limits[0][joint])
     excess = None
     if limits is not None:
-        q = knots.q
-        reach = ((speed + (np.abs(qdd[:, :-1]) + np.abs(u) * dt) * dt) * dt).T  # |q(τ) − q_k| on the step
-        near = np.any((q[:-1] + reach > limits[1]) | (q[:-1] - reach < limits[0]), axis=1)
         excess = float(max(np.max(q - limits[1]), np.max(limits[0] - q)))
         if near.any():
             low, high = cubic_range(
