@@ -136,7 +136,7 @@ def main() -> None:
     args = parser.parse_args()
     import ruckig
 
-    load_before = os.getloadavg()
+    load_before, started = os.getloadavg(), time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     W = np.cumsum(np.random.default_rng(0).normal(scale=0.3, size=(10, 7)), axis=0)
     retime(W, v_max=FR3_V, a_max=FR3_A, j_max=FR3_J)  # imports and first-use builds out of the timings
     results = {k: run(args.paths, k, args.seed + k) for k in args.waypoints}
@@ -183,8 +183,8 @@ def main() -> None:
         " measured: its free version sends that problem to its maker's cloud service (ruckig's"
         " documentation), and it is not run here, offline.",
         "",
-        f"Machine: {os.cpu_count()} cores, shared with other jobs; load average {load_before[0]:.2f} before,"
-        f" {load_after[0]:.2f} after.",
+        f"Machine: {os.cpu_count()} cores, shared with other jobs; run started {started}; load average"
+        f" {load_before[0]:.2f} before, {load_after[0]:.2f} after.",
     ]
     text = "\n".join(lines) + "\n"
     print(text)
