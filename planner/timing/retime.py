@@ -410,23 +410,28 @@ def _segment_errors(spline, grid: np.ndarray, sd: np.ndarray, v_max, a_max, poin
     x_segments = (sd[:-1, None] ** 2 + 2.0 * (sdd * ds)[:, None] * frac).ravel()
     x_knots = sd[k_seg] ** 2 + 2.0 * sdd[k_seg] * (s[m * points :] - grid[k_seg])
     x = np.maximum(np.concatenate([x_segments, x_knots]), 0.0)
-    _, dq, ddq = _spline_derivatives(spline, s, pieces=pieces)
-    qd = np.abs(dq * np.sqrt(x)[:, None]) / v_max
-    qdd = (
-        np.abs(dq * np.concatenate([np.repeat(sdd, points), sdd[k_seg]])[:, None] + ddq * x[:, None]) / a_max
-    )
+    speed, path_acceleration = np.sqrt(x), np.concatenate([np.repeat(sdd, points), sdd[k_seg]])
     end = m * points
+    x_end = np.maximum(sd[:-1], sd[1:]) ** 2
+    speed_end, sdd_size = np.sqrt(x_end), np.abs(sdd)
+    # joint by joint along the points (arrays (R,), as jerk._stream_ratios): the largest over the joints
+    qd, qdd, change = np.zeros(len(s)), np.zeros(len(s)), np.zeros(m)
+    sig = s - breaks[pieces]
+    for joint in range(spline.dof):
+        c3, c2, c1 = (np.take(spline.cspl.c[k, :, joint], pieces) for k in range(3))
+        dq = (3.0 * c3 * sig + 2.0 * c2) * sig + c1
+        ddq = 6.0 * c3 * sig + 2.0 * c2
+        np.maximum(qd, np.abs(dq * speed) / v_max[joint], out=qd)
+        np.maximum(qdd, np.abs(dq * path_acceleration + ddq * x) / a_max[joint], out=qdd)
+        d1 = np.abs(dq[points - 1 : end : points] - dq[0:end:points])
+        d2 = np.abs(ddq[points - 1 : end : points] - ddq[0:end:points])
+        np.maximum(
+            change, d1 * speed_end / v_max[joint] + (d1 * sdd_size + d2 * x_end) / a_max[joint], out=change
+        )
     ratios = np.maximum(
         np.max(qd[:end].reshape(m, -1), axis=1), np.sqrt(np.max(qdd[:end].reshape(m, -1), axis=1))
     )
-    np.maximum.at(ratios, k_seg, np.maximum(np.max(qd[end:], axis=1), np.sqrt(np.max(qdd[end:], axis=1))))
-    d1 = np.abs(dq[points - 1 : end : points] - dq[0:end:points])
-    d2 = np.abs(ddq[points - 1 : end : points] - ddq[0:end:points])
-    x_end = np.maximum(sd[:-1], sd[1:]) ** 2
-    change = np.max(
-        d1 * np.sqrt(x_end)[:, None] / v_max + (d1 * np.abs(sdd)[:, None] + d2 * x_end[:, None]) / a_max,
-        axis=1,
-    )
+    np.maximum.at(ratios, k_seg, np.maximum(qd[end:], np.sqrt(qdd[end:])))
     return ratios, change
 
 
