@@ -10,6 +10,9 @@ the arm angle over all branches, and the numeric IK without the closed form.
 
 import importlib
 import math
+import pathlib
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -168,6 +171,76 @@ def test_numeric_in_the_elbow_band(rounded):
     _agrees_near_singular(
         rounded, (None, [0.0, 0.25, 0.0, 0.0, 0.25, 0.25, 0.0], 3, 1e-06, [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     )
+
+
+#: drawn by test_closed_form_agrees_with_numeric_near_singular only in some runs (digits, q and
+#: q_ref fractions, joint, offset as near_singular draws them): nominal URDF, θ4 = −1e-6 with θ1,
+#: θ3, θ5, θ7 on their lower limits, q_ref on limits
+ELBOW_BAND_CASE = (
+    None, [0.0, 0.8125, 0.0, 0.0, 0.0, 0.9375, 0.0], 3, -1e-06, [0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+)  # fmt: skip
+
+
+def test_band_descent_reaches_the_numeric_answer(rounded):
+    """The answer of nearest is no farther from q_ref than solve_numeric's here (it was 5.1e-9 farther).
+
+    Hypothesis draws this case only when some modules of planner are loaded (it draws some
+    values from the constants of the local modules in sys.modules: planner.ik.near and 8 others,
+    loaded by tests/test_ik_near*.py before it), so the family test failed in one file order and
+    passed in another; nearest itself gave the same answer in both. The wrist shifts of
+    SrsIK._in_band answered 2.25208091067 at a pose error of 5.0e-13, solve_numeric
+    (closed_form=False, tol 1e-12) 2.25208090558 at 4.9e-13: the band's nearest point is not
+    along S → W only. nearest now ends with a descent along the band (SrsIK._band_descent).
+    """
+    _agrees_near_singular(rounded, ELBOW_BAND_CASE)
+
+
+def _case_pose(arm, case):
+    """(T, q_ref) of a near_singular case on arm."""
+    _, u, joint, offset, ref = case
+    q = arm.lower + np.array(u) * (arm.upper - arm.lower)
+    for j in (1, 3, 5):
+        q[j] = offset if j == joint else math.copysign(max(abs(q[j]), 0.05), q[j])
+    return arm.fk(q), arm.lower + np.array(ref) * (arm.upper - arm.lower)
+
+
+_FRESH = """
+import sys, tempfile, pathlib
+sys.path.insert(0, {tests!r})
+import numpy as np
+import planner as pl
+from planner.ik.srs import SrsIK
+from test_ik_srs_rounded import ELBOW_BAND_CASE, _case_pose, iiwa_urdf
+path = pathlib.Path(tempfile.mkdtemp()) / "iiwa.urdf"
+path.write_text(iiwa_urdf(None))
+arm = pl.robots.from_urdf(str(path), tip="tool0")
+T, q_ref = _case_pose(arm, ELBOW_BAND_CASE)
+print(SrsIK(arm).nearest(T, q_ref).tobytes().hex())
+"""
+
+
+def test_nearest_does_not_depend_on_earlier_calls(rounded):
+    """The same nearest call in a fresh process, first in this one, and after 40 other calls: bit for bit.
+
+    The other calls: near-singular poses of the family test on the same SrsIK and on SrsIKs
+    of other roundings (the compiled search, the polisher and the numeric chain are per arm).
+    """
+    arm, ik = rounded(None)
+    T, q_ref = _case_pose(arm, ELBOW_BAND_CASE)
+    first = ik.nearest(T, q_ref)
+    rng = np.random.default_rng(5)
+    for k in range(40):
+        digits = (None, 13, 11, 10)[k % 4]
+        other, other_ik = rounded(digits)
+        offset = 10.0 ** -rng.uniform(6, 12)
+        case = (digits, rng.uniform(size=7), 1 + 2 * (k % 3), offset, rng.uniform(size=7))
+        other_ik.nearest(*_case_pose(other, case))
+    again = ik.nearest(T, q_ref)
+    code = _FRESH.format(tests=str(pathlib.Path(__file__).parent))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    fresh = np.frombuffer(bytes.fromhex(out.stdout.strip()), dtype=np.float64)
+    np.testing.assert_array_equal(first, again)
+    np.testing.assert_array_equal(first, fresh)
 
 
 #: held-out poses (seed 515151, not in the tests' draws) where nearest's answer moved into the

@@ -464,7 +464,7 @@ class SrsIK:
             return found
         found = self._in_band(T, ref, w, found)
         if self._inexact or self._singularity(found[0]) < _SINGULAR_BAND:
-            found = self._band_step(T, ref, w, found)
+            found = self._band_descent(T, ref, w, self._band_step(T, ref, w, found))
         return found
 
     def _in_band(self, T, ref, w, found):
@@ -557,6 +557,22 @@ class SrsIK:
             if float(w @ (p - ref) ** 2) < best and self._solves(T, p):
                 return self._replacing(found, p)
             tau *= 0.25
+        return found
+
+    def _band_descent(self, T, ref, w, found):
+        """(q, b, ψ): ``found`` or, when nearer ref, its descent along the band's solutions.
+
+        :meth:`Polisher.descend` from ``found`` along the solutions with ‖e‖ ≤ :data:`_BAND_TOL`
+        (½ SOLUTION_TOL, the tolerance solve_numeric's own descent keeps at tol = SOLUTION_TOL),
+        kept when it is a solution (:meth:`_solves`) nearer ref. The wrist shifts of
+        :meth:`_in_band` move along S → W only and the first-order step of :meth:`_band_step`
+        stops at ¼ SOLUTION_TOL: the band's nearest point lies farther along (seen: 5.1e-9 rad
+        nearer, θ4 = −1e-6 with θ1, θ3, θ5, θ7 on their lower limits, test_ik_srs_rounded).
+        """
+        q = found[0]
+        p = self._polisher.descend(T, q, ref, weights=w, tol=_BAND_TOL)
+        if float(w @ (p - ref) ** 2) < float(w @ (q - ref) ** 2) and self._solves(T, p):
+            return self._replacing(found, p)
         return found
 
     def _with_corner(self, T, ref, w, found):
