@@ -15,6 +15,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -22,7 +23,7 @@ from test_ik_srs import other_srs
 
 import planner as pl
 from planner.errors import NotConverged, SolverError, Unreachable
-from planner.ik import solve_numeric
+from planner.ik import numeric_lm, solve_numeric
 from planner.ik.srs import SrsIK, recognize
 from planner.ik.srs.solver import SOLUTION_TOL
 
@@ -243,39 +244,116 @@ def test_nearest_does_not_depend_on_earlier_calls(rounded):
     np.testing.assert_array_equal(first, fresh)
 
 
-#: held-out poses (seed 515151, not in the tests' draws) where nearest's answer moved into the
-#: band of solutions: (name, q, q_ref, the answer's distance before [rad], after at most)
+#: held-out poses (seed 515151, not in the tests' draws) where nearest's answer lies in the band
+#: of solutions: (name, q, q_ref)
 BAND_CASES = {
-    # θ2 = −5.7e-12 (aligned), θ6 = −π/2 + 1e-9 on test_ik_srs's other SRS arm: the first-order
-    # step along J's smallest singular direction (SrsIK._band_step)
+    # θ2 = −5.7e-12 (aligned), θ6 = −π/2 + 1e-9 on test_ik_srs's other SRS arm
     "other_aligned": (
         [1.5014475514629515, -5.680999291990923e-12, 0.2186963496466574, 2.211060465137577,
          -1.9572254496588144, -1.570796325657569, 0.7365383262483656],
         [1.4469728097848265, -1.8496535725994432, -0.8902462775011226, 2.0087184965488785,
          0.7703387739137586, -0.7703490943398168, -1.7723841886620786],
-        2.3116925153296375,
-        2.31141,
     ),
-    # θ4 = 1.4e-7 (stretched), θ6 = −3e-10 on the nominal iiwa: the wrist shifts (SrsIK._in_band)
+    # θ4 = 1.4e-7 (stretched), θ6 = −3e-10 on the nominal iiwa
     "iiwa_stretched": (
         [-2.9670597283903604, 1.2416802141684915, 1.0049536569636857, 1.3632304607151087e-07,
          1.244152480364881, -3.029035946422253e-10, 3.0543261909900767],
         [-1.1971370025029957, -1.6401347418090497, -2.4184645522619226, -0.48170213010999285,
          0.6942996768972263, -1.4599792390571873, -0.43144190634051904],
-        2.392165043430095,
-        2.38981,
     ),
 }  # fmt: skip
+
+_ODD_PAIRS = [(i, k) for i in (0, 2, 4, 6) for k in (0, 2, 4, 6) if i < k]
+
+
+def split_seeds(arm, rows, q_ref, T, *, passes: int = 3, keep: float = 1e-6) -> np.ndarray:
+    """The rows (M, 7) and the rows moved along the odd axes that are aligned, toward q_ref.
+
+    Where two odd axes i, k lie on one line (θ2, θ4 or θ6 at 0 on the iiwa) only θ_i + σ θ_k
+    is fixed by the pose: each pass moves every row to the split (θ_i + t, θ_k − σ t), σ = ±1,
+    nearest q_ref within the limits, kept where the row still reproduces T to ``keep``
+    (Pinocchio FK). Three aligned axes (θ3 + θ5 + θ7 fixed) are reached by repeated passes.
+    """
+    out, S = [rows], rows.copy()
+    for _ in range(passes):
+        for i, k in _ODD_PAIRS:
+            for sigma in (1.0, -1.0):
+                t = 0.5 * ((q_ref[i] - S[:, i]) - sigma * (q_ref[k] - S[:, k]))
+                lo_k, hi_k = (S[:, k] - arm.upper[k], S[:, k] - arm.lower[k])
+                if sigma < 0:
+                    lo_k, hi_k = arm.lower[k] - S[:, k], arm.upper[k] - S[:, k]
+                lo = np.maximum(arm.lower[i] - S[:, i], lo_k)
+                t = np.clip(t, lo, np.maximum(lo, np.minimum(arm.upper[i] - S[:, i], hi_k)))
+                M = S.copy()
+                M[:, i] += t
+                M[:, k] -= sigma * t
+                F = arm.fk_batch(M)
+                e = np.maximum(
+                    np.linalg.norm(F[:, :3, 3] - T[:3, 3], axis=1),
+                    np.abs(F[:, :3, :3] - T[:3, :3]).max(axis=(1, 2)),
+                )
+                S[e <= keep] = M[e <= keep]
+        out.append(S.copy())
+    return np.concatenate(out)
+
+
+def gauss_newton(arm, T, q, *, iters: int = 30) -> np.ndarray:
+    """Return q moved onto T by minimum-norm Gauss–Newton steps (pinv of the Pinocchio Jacobian).
+
+    e = (p* − p, log₃(R* Rᵀ)), δ = J⁺ e (rcond 1e-12), each step clipped into the limits: at a
+    singular q the step does not move along the null directions, so q lands on the solutions
+    next to the seed (solve_numeric's damped search was seen to land 1.1 rad farther).
+    """
+    q = np.clip(q, arm.lower, arm.upper)
+    for _ in range(iters):
+        if pose_error(arm, q, T) <= 1e-14:
+            break
+        F = arm.fk(q)
+        e = np.concatenate([T[:3, 3] - F[:3, 3], pin.log3(T[:3, :3] @ F[:3, :3].T)])
+        q = np.clip(q + np.linalg.pinv(arm.jacobian(q), rcond=1e-12) @ e, arm.lower, arm.upper)
+    return q
+
+
+def band_truth(arm, ik, T, q_ref, *, samples: int = 2001, polished: int = 30) -> tuple[float, float]:
+    """(exact, band): two independent estimates of the distance of the solutions of T nearest q_ref.
+
+    ``exact``: the ideal closed form's rows on ``samples`` arm angles over every branch, with
+    their aligned splits (:func:`split_seeds`), the ``polished`` nearest q_ref moved onto T by
+    :func:`gauss_newton` to 1e-13 (Pinocchio FK): the nearest of them. ``band``: from each of
+    those, the numeric IK's descent toward q_ref along the solutions (planner.ik.numeric_lm,
+    ‖e‖ ≤ 5e-13, as solve_numeric(tol=1e-12)), kept when a solution (1e-12, in the limits).
+    """
+    psi = np.linspace(-np.pi, np.pi, samples)
+    Q = ik.form.angles(ik.form.setup(T[None]), psi[None], lower=ik.lower, upper=ik.upper)[0].reshape(-1, 7)
+    S = split_seeds(arm, Q[np.isfinite(Q).all(axis=1)], q_ref, T)
+    S = S[np.all((S >= arm.lower) & (S <= arm.upper), axis=1)]
+    search = numeric_lm.Search(numeric_lm.chain_of(arm), np.ascontiguousarray(T), numeric_lm.compiled())
+    exact, band = math.inf, math.inf
+    for j in np.argsort(np.linalg.norm(S - q_ref, axis=1))[:polished]:
+        p = gauss_newton(arm, T, S[j])
+        if not pose_error(arm, p, T) <= 1e-13:
+            continue
+        exact = min(exact, float(np.linalg.norm(p - q_ref)))
+        b = search.nearest(p, q_ref, tol=5e-13, max_iter=200)
+        if pose_error(arm, b, T) <= SOLUTION_TOL and in_limits(arm, b):
+            band = min(band, float(np.linalg.norm(b - q_ref)))
+    return exact, band
 
 
 @pytest.mark.parametrize("name", sorted(BAND_CASES))
 def test_nearest_in_the_band_of_solutions(rounded, name):
-    """The answer of nearest is a solution (SOLUTION_TOL by Pinocchio FK), nearer q_ref than before.
+    """The answer of nearest is a solution, nearer q_ref than the scan's, no farther than the band's.
 
-    Before, nearest answered an exact solution (~1e-13); a solution of the band around it
-    (pose error ≤ 5e-13) is 2.9e-4 (other_aligned) and 2.4e-3 (iiwa_stretched) nearer.
+    The truth, :func:`band_truth`: a dense scan of the exact solutions (ψ on every branch, the
+    aligned splits, each polished on the arm's FK) and the numeric descents along the band
+    from them. nearest is a solution (SOLUTION_TOL by Pinocchio FK, in the limits), nearer q_ref
+    than every solution of the scan (the band reaches nearer than the exact set: here by
+    ~1e-3 and ~7e-3 rad), and no farther than the nearest of the descents + 1e-9 rad (the
+    answers of the closed form's exact set, 2.3117 and 2.3922, were 7.6e-4 and 1.1e-3 farther;
+    the band's wrist shifts and first-order step without the descent, 2.31141 on
+    other_aligned, 4.7e-4 farther).
     """
-    q, q_ref, before, most = BAND_CASES[name]
+    q, q_ref = BAND_CASES[name]
     if name.startswith("other"):
         arm = other_srs()
         ik = SrsIK(arm)
@@ -285,7 +363,10 @@ def test_nearest_in_the_band_of_solutions(rounded, name):
     T = arm.fk(q)
     qn = ik.nearest(T, q_ref)
     assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
-    assert np.linalg.norm(qn - q_ref) <= most < before
+    exact, band = band_truth(arm, ik, T, q_ref)
+    dn = float(np.linalg.norm(qn - q_ref))
+    assert math.isfinite(band) and dn < exact
+    assert dn <= band + 1e-9
 
 
 @pytest.mark.xfail(strict=True, reason="open: Newton within the box does not reach 1e-12 from this answer")
