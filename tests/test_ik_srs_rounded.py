@@ -196,6 +196,70 @@ def test_band_descent_reaches_the_numeric_answer(rounded):
     _agrees_near_singular(rounded, ELBOW_BAND_CASE)
 
 
+#: held-out (seed 181818): the full-precision URDF with its joint origins moved by these (7, 3) [m]
+SINGULAR_ROOT_OFFSETS = [
+    [8.085e-11, 3.422e-10, 3.857e-10], [-2.795e-10, 4.247e-10, 2.071e-10],
+    [1.111e-10, 4.588e-10, -2.609e-10], [-1.829e-10, 2.783e-10, 1.015e-10],
+    [5.9e-11, -3.296e-10, -9.683e-11], [-2.007e-10, -9.312e-11, -4.524e-10],
+    [1.745e-10, -3.048e-10, 3.786e-10],
+]  # fmt: skip
+
+
+def test_band_descent_at_a_singular_root(tmp_path):
+    """θ4 = 1.7e-11 and θ6 = 3e-9 (axes 3, 5, 7 near one line), θ1 on its limit, origins moved ≤ 5e-10 m.
+
+    nearest answered 2.3207126 from q_ref, 3.9e-5 farther than solve_numeric (closed_form=False,
+    tol 1e-12: 2.3206742, found from a random restart): the band's descent stalled at the
+    singular root (damped restoration). With the undamped one continuing it: 2.3200783, a
+    solution to 5.5e-15.
+    """
+    path = tmp_path / "iiwa_moved.urdf"
+    path.write_text(iiwa_urdf(None, np.array(SINGULAR_ROOT_OFFSETS)))
+    arm = pl.robots.from_urdf(str(path), tip="tool0")
+    q = np.clip(
+        [-2.9670597283903604, -1.1456416037546033, 0.5633530870388959, 1.6633536577763334e-11,
+         2.448826846528279, 3.0098806634545986e-09, -0.5915023813248261],
+        arm.lower, arm.upper,
+    )  # fmt: skip
+    q_ref = np.array([-1.2938380223392412, -0.3452039463025851, -1.8880645163988317, -0.6276507275257195,
+                      -1.231792889686266, -0.8870043126882461, 0.0787913994674807])  # fmt: skip
+    T = arm.fk(q)
+    qn = SrsIK(arm).nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
+    qm = solve_numeric(arm, T, q_ref, closed_form=False, tol=1e-12)
+    assert pose_error(arm, qm, T) <= SOLUTION_TOL
+    dn = float(np.linalg.norm(qn - q_ref))
+    assert dn <= np.linalg.norm(q - q_ref) + 1e-9 and dn <= np.linalg.norm(qm - q_ref) + 1e-9
+
+
+def test_band_descent_from_the_polished_answer(rounded):
+    """Held-out (seed 181818): 9 decimals, θ4 = −5.8e-10, θ6 = 3.3e-10 (stretched and aligned).
+
+    Before its last polish the answer reproduced the pose to 9.8e-10 only, 2.7023734654 from
+    q_ref; the band's descent from it was farther than that, so it was not kept, and the
+    polish then gave 2.7023734747: 2.1e-9 farther than solve_numeric (closed_form=False, tol
+    1e-12: 2.7023734726) and than the numeric descent from q. The descent now starts from the
+    polished answer: 2.7023734726.
+    """
+    arm, ik = rounded(9)
+    q = np.clip(
+        [0.6775541295501779, 0.7674253490653529, -1.8902258850061693, -5.799603884507817e-10,
+         0.11704373423309722, 3.2582513092832026e-10, 0.7558648384427067],
+        arm.lower, arm.upper,
+    )  # fmt: skip
+    q_ref = np.array([0.18950930759382212, -0.9249220023747433, -2.9274545805990013, 0.3496690683361079,
+                      2.554404235867198, -1.867616304837095, -1.9734936255193394])  # fmt: skip
+    T = arm.fk(q)
+    qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
+    qm = solve_numeric(arm, T, q_ref, closed_form=False, tol=1e-12)
+    search = numeric_lm.Search(numeric_lm.chain_of(arm), np.ascontiguousarray(T), numeric_lm.compiled())
+    qd = search.nearest(q.copy(), q_ref, tol=5e-13, max_iter=200)  # the numeric descent from q
+    assert pose_error(arm, qm, T) <= SOLUTION_TOL and pose_error(arm, qd, T) <= SOLUTION_TOL
+    dn = float(np.linalg.norm(qn - q_ref))
+    assert dn <= min(np.linalg.norm(qm - q_ref), np.linalg.norm(qd - q_ref)) + 1e-9
+
+
 def _case_pose(arm, case):
     """(T, q_ref) of a near_singular case on arm."""
     _, u, joint, offset, ref = case

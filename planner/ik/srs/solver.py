@@ -568,12 +568,27 @@ class SrsIK:
         :meth:`_in_band` move along S → W only and the first-order step of :meth:`_band_step`
         stops at ¼ SOLUTION_TOL: the band's nearest point lies farther along (seen: 5.1e-9 rad
         nearer, θ4 = −1e-6 with θ1, θ3, θ5, θ7 on their lower limits, test_ik_srs_rounded).
+        Where the pose is near an aligned triple and the stretched elbow at once (both of
+        SrsIK._near ≤ FAMILY_GAP: three odd axes near one line, a singular root) the damped
+        restoration of that descent can stall; there it is continued with the undamped one
+        (``singular=True``; seen: 1.3e-3 rad nearer, θ4 = 1.7e-11, θ6 = 3e-9, θ1 on its
+        limit, joint origins moved by ≤ 5e-10 m). The nearest that is a solution is kept. It
+        starts from ``found`` as nearest would answer it (:meth:`_to_solution`: polished when it
+        misses T by more than SOLUTION_TOL), and compares with that: an answer at 9.8e-10 of
+        pose error, polished, was 2.1e-9 farther than the descent from it (9-decimal URDF,
+        θ4 = −5.8e-10, θ6 = 3.3e-10).
         """
-        q = found[0]
+        q = self._to_solution(T, found[0])
         p = self._polisher.descend(T, q, ref, weights=w, tol=_BAND_TOL)
-        if float(w @ (p - ref) ** 2) < float(w @ (q - ref) ** 2) and self._solves(T, p):
-            return self._replacing(found, p)
-        return found
+        tries = [p]
+        if max(self._near) <= search.FAMILY_GAP:
+            tries.append(self._polisher.descend(T, p, ref, weights=w, tol=_BAND_TOL, singular=True))
+        kept, best = (None if q is found[0] else q), float(w @ (q - ref) ** 2)
+        for x in tries:
+            d = float(w @ (x - ref) ** 2)
+            if d < best and self._solves(T, x):
+                kept, best = x, d
+        return self._replacing(found, kept)
 
     def _with_corner(self, T, ref, w, found):
         """(q, b, ψ): ``found`` or, when nearer ref, the nearest of the corner search.
