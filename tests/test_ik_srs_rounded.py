@@ -133,7 +133,7 @@ def test_the_written_urdf_is_the_iiwa_14(rounded, digits):
 @st.composite
 def near_singular(draw):
     """(digits, q as unit-interval fractions, the singular joint, its offset, q_ref fractions)."""
-    digits = draw(st.sampled_from([None, 13, 12, 11, 10]))
+    digits = draw(st.sampled_from([None, 13, 12, 11, 10, 9]))
     u = draw(st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7))
     joint = draw(st.sampled_from([1, 3, 5]))
     offset = draw(st.sampled_from([-1.0, 1.0])) * 10.0 ** -draw(st.floats(6.0, 12.0))
@@ -457,10 +457,11 @@ def _agrees_near_singular(rounded, case):
 
     The pose comes from a configuration (a known solution): intervals are not empty; nearest
     reproduces the pose (its check, 1e-9), is within the limits, is no farther from q_ref than
-    that solution, than the best of a dense ψ scan of all branches, or than the numeric IK's
+    that solution, than the best of a dense ψ scan of all branches, than the numeric IK's
     answer from q_ref (tol 1e-12: a solution by the definition, so no allowance for its pose
-    error); from the solution itself it returns that solution; solve_numeric hands the pose
-    to the closed form.
+    error) or than the numeric IK's descent toward q_ref from that solution (‖e‖ ≤ 5e-13);
+    from the solution itself it returns that solution; solve_numeric hands the pose to the
+    closed form.
     """
     digits, u, joint, offset, ref = case
     arm, ik = rounded(digits)
@@ -493,6 +494,11 @@ def _agrees_near_singular(rounded, case):
     else:
         assert pose_error(arm, qm, T) <= SOLUTION_TOL
         assert dn <= np.linalg.norm(qm - q_ref) + 1e-9
+    # the numeric IK's descent toward q_ref along the solutions (‖e‖ ≤ 5e-13) from q itself
+    search = numeric_lm.Search(numeric_lm.chain_of(arm), np.ascontiguousarray(T), numeric_lm.compiled())
+    qd = search.nearest(q.copy(), q_ref, tol=5e-13, max_iter=200)
+    if pose_error(arm, qd, T) <= SOLUTION_TOL and in_limits(arm, qd):
+        assert dn <= np.linalg.norm(qd - q_ref) + 1e-9
     assert np.linalg.norm(ik.nearest(T, q) - q) <= 1e-8
     np.testing.assert_array_equal(solve_numeric(arm, T, q_ref), qn)
 
