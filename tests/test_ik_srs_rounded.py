@@ -10,8 +10,12 @@ the arm angle over all branches, and the numeric IK without the closed form.
 
 import importlib
 import math
+import pathlib
+import subprocess
+import sys
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -19,7 +23,7 @@ from test_ik_srs import other_srs
 
 import planner as pl
 from planner.errors import NotConverged, SolverError, Unreachable
-from planner.ik import solve_numeric
+from planner.ik import numeric_lm, solve_numeric
 from planner.ik.srs import SrsIK, recognize
 from planner.ik.srs.solver import SOLUTION_TOL
 
@@ -170,39 +174,294 @@ def test_numeric_in_the_elbow_band(rounded):
     )
 
 
-#: held-out poses (seed 515151, not in the tests' draws) where nearest's answer moved into the
-#: band of solutions: (name, q, q_ref, the answer's distance before [rad], after at most)
+#: drawn by test_closed_form_agrees_with_numeric_near_singular only in some runs (digits, q and
+#: q_ref fractions, joint, offset as near_singular draws them): nominal URDF, θ4 = −1e-6 with θ1,
+#: θ3, θ5, θ7 on their lower limits, q_ref on limits
+ELBOW_BAND_CASE = (
+    None, [0.0, 0.8125, 0.0, 0.0, 0.0, 0.9375, 0.0], 3, -1e-06, [0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
+)  # fmt: skip
+
+
+def test_band_descent_reaches_the_numeric_answer(rounded):
+    """The answer of nearest is no farther from q_ref than solve_numeric's here (it was 5.1e-9 farther).
+
+    Hypothesis draws this case only when some modules of planner are loaded (it draws some
+    values from the constants of the local modules in sys.modules: planner.ik.near and 8 others,
+    loaded by tests/test_ik_near*.py before it), so the family test failed in one file order and
+    passed in another; nearest itself gave the same answer in both. The wrist shifts of
+    SrsIK._in_band answered 2.25208091067 at a pose error of 5.0e-13, solve_numeric
+    (closed_form=False, tol 1e-12) 2.25208090558 at 4.9e-13: the band's nearest point is not
+    along S → W only. nearest now ends with a descent along the band (SrsIK._band_descent).
+    """
+    _agrees_near_singular(rounded, ELBOW_BAND_CASE)
+
+
+#: held-out (seed 181818): the full-precision URDF with its joint origins moved by these (7, 3) [m]
+SINGULAR_ROOT_OFFSETS = [
+    [8.085e-11, 3.422e-10, 3.857e-10], [-2.795e-10, 4.247e-10, 2.071e-10],
+    [1.111e-10, 4.588e-10, -2.609e-10], [-1.829e-10, 2.783e-10, 1.015e-10],
+    [5.9e-11, -3.296e-10, -9.683e-11], [-2.007e-10, -9.312e-11, -4.524e-10],
+    [1.745e-10, -3.048e-10, 3.786e-10],
+]  # fmt: skip
+
+
+def test_band_descent_at_a_singular_root(tmp_path):
+    """θ4 = 1.7e-11 and θ6 = 3e-9 (axes 3, 5, 7 near one line), θ1 on its limit, origins moved ≤ 5e-10 m.
+
+    nearest answered 2.3207126 from q_ref, 3.9e-5 farther than solve_numeric (closed_form=False,
+    tol 1e-12: 2.3206742, found from a random restart): the band's descent stalled at the
+    singular root (damped restoration). With the undamped one continuing it: 2.3200783, a
+    solution to 5.5e-15.
+    """
+    path = tmp_path / "iiwa_moved.urdf"
+    path.write_text(iiwa_urdf(None, np.array(SINGULAR_ROOT_OFFSETS)))
+    arm = pl.robots.from_urdf(str(path), tip="tool0")
+    q = np.clip(
+        [-2.9670597283903604, -1.1456416037546033, 0.5633530870388959, 1.6633536577763334e-11,
+         2.448826846528279, 3.0098806634545986e-09, -0.5915023813248261],
+        arm.lower, arm.upper,
+    )  # fmt: skip
+    q_ref = np.array([-1.2938380223392412, -0.3452039463025851, -1.8880645163988317, -0.6276507275257195,
+                      -1.231792889686266, -0.8870043126882461, 0.0787913994674807])  # fmt: skip
+    T = arm.fk(q)
+    qn = SrsIK(arm).nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
+    qm = solve_numeric(arm, T, q_ref, closed_form=False, tol=1e-12)
+    assert pose_error(arm, qm, T) <= SOLUTION_TOL
+    dn = float(np.linalg.norm(qn - q_ref))
+    assert dn <= np.linalg.norm(q - q_ref) + 1e-9 and dn <= np.linalg.norm(qm - q_ref) + 1e-9
+
+
+def test_band_descent_from_the_polished_answer(rounded):
+    """Held-out (seed 181818): 9 decimals, θ4 = −5.8e-10, θ6 = 3.3e-10 (stretched and aligned).
+
+    Before its last polish the answer reproduced the pose to 9.8e-10 only, 2.7023734654 from
+    q_ref; the band's descent from it was farther than that, so it was not kept, and the
+    polish then gave 2.7023734747: 2.1e-9 farther than solve_numeric (closed_form=False, tol
+    1e-12: 2.7023734726) and than the numeric descent from q. The descent now starts from the
+    polished answer: 2.7023734726.
+    """
+    arm, ik = rounded(9)
+    q = np.clip(
+        [0.6775541295501779, 0.7674253490653529, -1.8902258850061693, -5.799603884507817e-10,
+         0.11704373423309722, 3.2582513092832026e-10, 0.7558648384427067],
+        arm.lower, arm.upper,
+    )  # fmt: skip
+    q_ref = np.array([0.18950930759382212, -0.9249220023747433, -2.9274545805990013, 0.3496690683361079,
+                      2.554404235867198, -1.867616304837095, -1.9734936255193394])  # fmt: skip
+    T = arm.fk(q)
+    qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
+    qm = solve_numeric(arm, T, q_ref, closed_form=False, tol=1e-12)
+    search = numeric_lm.Search(numeric_lm.chain_of(arm), np.ascontiguousarray(T), numeric_lm.compiled())
+    qd = search.nearest(q.copy(), q_ref, tol=5e-13, max_iter=200)  # the numeric descent from q
+    assert pose_error(arm, qm, T) <= SOLUTION_TOL and pose_error(arm, qd, T) <= SOLUTION_TOL
+    dn = float(np.linalg.norm(qn - q_ref))
+    assert dn <= min(np.linalg.norm(qm - q_ref), np.linalg.norm(qd - q_ref)) + 1e-9
+
+
+#: found by the 400-example family with 9-decimal URDFs drawn too and nearest compared with the
+#: numeric IK's descent toward q_ref from q (numeric_lm, 5e-13): θ4 = ±1e-6, most joints on
+#: their limits. nearest is farther (all four also at 7f74187, before the band descent, as far or farther):
+#: 9 decimals: than q by 1.1e-5 (4.0567280 vs 4.0567169); 10: than the dense ψ scan by 0.14 (its
+#: row, at the other elbow sign, descended along the band: 6.0671714 vs 6.2075837); 12: by
+#: 5.5e-9 (4.6908004576 vs 4.6908004521); nominal: by 3.3e-8 (4.9125664683 vs 4.9125664349)
+KNOWN_MISSES = {
+    "9_than_q": (9, [0.0, 0.0, 0.0, 0.0, 0.25, 0.25, 0.0], 3, -1e-06, [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
+    "10_than_scan": (10, [0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0], 3, -1e-06, [0.0] * 7),
+    "12_than_numeric": (12, [0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0], 3, 1e-06, [0.0] * 7),
+    "nominal_than_descent": (
+        None,
+        [0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0],
+        3,
+        -1e-06,
+        [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    ),
+}
+
+
+@pytest.mark.xfail(strict=True, reason="open: nearest misses a nearer solution of the elbow's band (corners)")
+@pytest.mark.parametrize("name", sorted(KNOWN_MISSES))
+def test_known_misses_in_the_elbow_band(rounded, name):
+    """nearest(fk(q), q_ref) no farther than q, the ψ scan, solve_numeric and the numeric descent from q."""
+    arm, ik = rounded(KNOWN_MISSES[name][0])
+    T, q_ref = _case_pose(arm, KNOWN_MISSES[name])
+    q = arm.lower + np.array(KNOWN_MISSES[name][1]) * (arm.upper - arm.lower)
+    q[3] = KNOWN_MISSES[name][3]
+    q[[1, 5]] = [math.copysign(max(abs(x), 0.05), x) for x in q[[1, 5]]]
+    qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    dn = float(np.linalg.norm(qn - q_ref))
+    psi = np.linspace(-np.pi, np.pi, 20001)
+    Q = ik.form.angles(ik.form.setup(T[None]), psi[None], lower=ik.lower, upper=ik.upper)[0].reshape(-1, 7)
+    Q = Q[np.all((Q >= arm.lower) & (Q <= arm.upper), axis=1)]
+    search = numeric_lm.Search(numeric_lm.chain_of(arm), np.ascontiguousarray(T), numeric_lm.compiled())
+    starts = [q] + ([Q[np.argmin(np.linalg.norm(Q - q_ref, axis=1))]] if len(Q) else [])  # the scan's best
+    peers = [q, solve_numeric(arm, T, q_ref, closed_form=False, tol=1e-12)]
+    peers += [search.nearest(x.copy(), q_ref, tol=5e-13, max_iter=200) for x in starts]
+    for p in peers:
+        if pose_error(arm, p, T) <= SOLUTION_TOL and in_limits(arm, p):
+            assert dn <= np.linalg.norm(p - q_ref) + 1e-9
+
+
+def _case_pose(arm, case):
+    """(T, q_ref) of a near_singular case on arm."""
+    _, u, joint, offset, ref = case
+    q = arm.lower + np.array(u) * (arm.upper - arm.lower)
+    for j in (1, 3, 5):
+        q[j] = offset if j == joint else math.copysign(max(abs(q[j]), 0.05), q[j])
+    return arm.fk(q), arm.lower + np.array(ref) * (arm.upper - arm.lower)
+
+
+_FRESH = """
+import sys, tempfile, pathlib
+sys.path.insert(0, {tests!r})
+import numpy as np
+import planner as pl
+from planner.ik.srs import SrsIK
+from test_ik_srs_rounded import ELBOW_BAND_CASE, _case_pose, iiwa_urdf
+path = pathlib.Path(tempfile.mkdtemp()) / "iiwa.urdf"
+path.write_text(iiwa_urdf(None))
+arm = pl.robots.from_urdf(str(path), tip="tool0")
+T, q_ref = _case_pose(arm, ELBOW_BAND_CASE)
+print(SrsIK(arm).nearest(T, q_ref).tobytes().hex())
+"""
+
+
+def test_nearest_does_not_depend_on_earlier_calls(rounded):
+    """The same nearest call in a fresh process, first in this one, and after 40 other calls: bit for bit.
+
+    The other calls: near-singular poses of the family test on the same SrsIK and on SrsIKs
+    of other roundings (the compiled search, the polisher and the numeric chain are per arm).
+    """
+    arm, ik = rounded(None)
+    T, q_ref = _case_pose(arm, ELBOW_BAND_CASE)
+    first = ik.nearest(T, q_ref)
+    rng = np.random.default_rng(5)
+    for k in range(40):
+        digits = (None, 13, 11, 10)[k % 4]
+        other, other_ik = rounded(digits)
+        offset = 10.0 ** -rng.uniform(6, 12)
+        case = (digits, rng.uniform(size=7), 1 + 2 * (k % 3), offset, rng.uniform(size=7))
+        other_ik.nearest(*_case_pose(other, case))
+    again = ik.nearest(T, q_ref)
+    code = _FRESH.format(tests=str(pathlib.Path(__file__).parent))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    fresh = np.frombuffer(bytes.fromhex(out.stdout.strip()), dtype=np.float64)
+    np.testing.assert_array_equal(first, again)
+    np.testing.assert_array_equal(first, fresh)
+
+
+#: held-out poses (seed 515151, not in the tests' draws) where nearest's answer lies in the band
+#: of solutions: (name, q, q_ref)
 BAND_CASES = {
-    # θ2 = −5.7e-12 (aligned), θ6 = −π/2 + 1e-9 on test_ik_srs's other SRS arm: the first-order
-    # step along J's smallest singular direction (SrsIK._band_step)
+    # θ2 = −5.7e-12 (aligned), θ6 = −π/2 + 1e-9 on test_ik_srs's other SRS arm
     "other_aligned": (
         [1.5014475514629515, -5.680999291990923e-12, 0.2186963496466574, 2.211060465137577,
          -1.9572254496588144, -1.570796325657569, 0.7365383262483656],
         [1.4469728097848265, -1.8496535725994432, -0.8902462775011226, 2.0087184965488785,
          0.7703387739137586, -0.7703490943398168, -1.7723841886620786],
-        2.3116925153296375,
-        2.31141,
     ),
-    # θ4 = 1.4e-7 (stretched), θ6 = −3e-10 on the nominal iiwa: the wrist shifts (SrsIK._in_band)
+    # θ4 = 1.4e-7 (stretched), θ6 = −3e-10 on the nominal iiwa
     "iiwa_stretched": (
         [-2.9670597283903604, 1.2416802141684915, 1.0049536569636857, 1.3632304607151087e-07,
          1.244152480364881, -3.029035946422253e-10, 3.0543261909900767],
         [-1.1971370025029957, -1.6401347418090497, -2.4184645522619226, -0.48170213010999285,
          0.6942996768972263, -1.4599792390571873, -0.43144190634051904],
-        2.392165043430095,
-        2.38981,
     ),
 }  # fmt: skip
+
+_ODD_PAIRS = [(i, k) for i in (0, 2, 4, 6) for k in (0, 2, 4, 6) if i < k]
+
+
+def split_seeds(arm, rows, q_ref, T, *, passes: int = 3, keep: float = 1e-6) -> np.ndarray:
+    """The rows (M, 7) and the rows moved along the odd axes that are aligned, toward q_ref.
+
+    Where two odd axes i, k lie on one line (θ2, θ4 or θ6 at 0 on the iiwa) only θ_i + σ θ_k
+    is fixed by the pose: each pass moves every row to the split (θ_i + t, θ_k − σ t), σ = ±1,
+    nearest q_ref within the limits, kept where the row still reproduces T to ``keep``
+    (Pinocchio FK). Three aligned axes (θ3 + θ5 + θ7 fixed) are reached by repeated passes.
+    """
+    out, S = [rows], rows.copy()
+    for _ in range(passes):
+        for i, k in _ODD_PAIRS:
+            for sigma in (1.0, -1.0):
+                t = 0.5 * ((q_ref[i] - S[:, i]) - sigma * (q_ref[k] - S[:, k]))
+                lo_k, hi_k = (S[:, k] - arm.upper[k], S[:, k] - arm.lower[k])
+                if sigma < 0:
+                    lo_k, hi_k = arm.lower[k] - S[:, k], arm.upper[k] - S[:, k]
+                lo = np.maximum(arm.lower[i] - S[:, i], lo_k)
+                t = np.clip(t, lo, np.maximum(lo, np.minimum(arm.upper[i] - S[:, i], hi_k)))
+                M = S.copy()
+                M[:, i] += t
+                M[:, k] -= sigma * t
+                F = arm.fk_batch(M)
+                e = np.maximum(
+                    np.linalg.norm(F[:, :3, 3] - T[:3, 3], axis=1),
+                    np.abs(F[:, :3, :3] - T[:3, :3]).max(axis=(1, 2)),
+                )
+                S[e <= keep] = M[e <= keep]
+        out.append(S.copy())
+    return np.concatenate(out)
+
+
+def gauss_newton(arm, T, q, *, iters: int = 30) -> np.ndarray:
+    """Return q moved onto T by minimum-norm Gauss–Newton steps (pinv of the Pinocchio Jacobian).
+
+    e = (p* − p, log₃(R* Rᵀ)), δ = J⁺ e (rcond 1e-12), each step clipped into the limits: at a
+    singular q the step does not move along the null directions, so q lands on the solutions
+    next to the seed (solve_numeric's damped search was seen to land 1.1 rad farther).
+    """
+    q = np.clip(q, arm.lower, arm.upper)
+    for _ in range(iters):
+        if pose_error(arm, q, T) <= 1e-14:
+            break
+        F = arm.fk(q)
+        e = np.concatenate([T[:3, 3] - F[:3, 3], pin.log3(T[:3, :3] @ F[:3, :3].T)])
+        q = np.clip(q + np.linalg.pinv(arm.jacobian(q), rcond=1e-12) @ e, arm.lower, arm.upper)
+    return q
+
+
+def band_truth(arm, ik, T, q_ref, *, samples: int = 2001, polished: int = 30) -> tuple[float, float]:
+    """(exact, band): two independent estimates of the distance of the solutions of T nearest q_ref.
+
+    ``exact``: the ideal closed form's rows on ``samples`` arm angles over every branch, with
+    their aligned splits (:func:`split_seeds`), the ``polished`` nearest q_ref moved onto T by
+    :func:`gauss_newton` to 1e-13 (Pinocchio FK): the nearest of them. ``band``: from each of
+    those, the numeric IK's descent toward q_ref along the solutions (planner.ik.numeric_lm,
+    ‖e‖ ≤ 5e-13, as solve_numeric(tol=1e-12)), kept when a solution (1e-12, in the limits).
+    """
+    psi = np.linspace(-np.pi, np.pi, samples)
+    Q = ik.form.angles(ik.form.setup(T[None]), psi[None], lower=ik.lower, upper=ik.upper)[0].reshape(-1, 7)
+    S = split_seeds(arm, Q[np.isfinite(Q).all(axis=1)], q_ref, T)
+    S = S[np.all((S >= arm.lower) & (S <= arm.upper), axis=1)]
+    search = numeric_lm.Search(numeric_lm.chain_of(arm), np.ascontiguousarray(T), numeric_lm.compiled())
+    exact, band = math.inf, math.inf
+    for j in np.argsort(np.linalg.norm(S - q_ref, axis=1))[:polished]:
+        p = gauss_newton(arm, T, S[j])
+        if not pose_error(arm, p, T) <= 1e-13:
+            continue
+        exact = min(exact, float(np.linalg.norm(p - q_ref)))
+        b = search.nearest(p, q_ref, tol=5e-13, max_iter=200)
+        if pose_error(arm, b, T) <= SOLUTION_TOL and in_limits(arm, b):
+            band = min(band, float(np.linalg.norm(b - q_ref)))
+    return exact, band
 
 
 @pytest.mark.parametrize("name", sorted(BAND_CASES))
 def test_nearest_in_the_band_of_solutions(rounded, name):
-    """The answer of nearest is a solution (SOLUTION_TOL by Pinocchio FK), nearer q_ref than before.
+    """The answer of nearest is a solution, nearer q_ref than the scan's, no farther than the band's.
 
-    Before, nearest answered an exact solution (~1e-13); a solution of the band around it
-    (pose error ≤ 5e-13) is 2.9e-4 (other_aligned) and 2.4e-3 (iiwa_stretched) nearer.
+    The truth, :func:`band_truth`: a dense scan of the exact solutions (ψ on every branch, the
+    aligned splits, each polished on the arm's FK) and the numeric descents along the band
+    from them. nearest is a solution (SOLUTION_TOL by Pinocchio FK, in the limits), nearer q_ref
+    than every solution of the scan (the band reaches nearer than the exact set: here by
+    ~1e-3 and ~7e-3 rad), and no farther than the nearest of the descents + 1e-9 rad (the
+    answers of the closed form's exact set, 2.3117 and 2.3922, were 7.6e-4 and 1.1e-3 farther;
+    the band's wrist shifts and first-order step without the descent, 2.31141 on
+    other_aligned, 4.7e-4 farther).
     """
-    q, q_ref, before, most = BAND_CASES[name]
+    q, q_ref = BAND_CASES[name]
     if name.startswith("other"):
         arm = other_srs()
         ik = SrsIK(arm)
@@ -212,7 +471,10 @@ def test_nearest_in_the_band_of_solutions(rounded, name):
     T = arm.fk(q)
     qn = ik.nearest(T, q_ref)
     assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
-    assert np.linalg.norm(qn - q_ref) <= most < before
+    exact, band = band_truth(arm, ik, T, q_ref)
+    dn = float(np.linalg.norm(qn - q_ref))
+    assert math.isfinite(band) and dn < exact
+    assert dn <= band + 1e-9
 
 
 @pytest.mark.xfail(strict=True, reason="open: Newton within the box does not reach 1e-12 from this answer")
