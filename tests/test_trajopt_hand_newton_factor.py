@@ -89,3 +89,83 @@ def test_the_ladder_returns_the_first_positive_definite_rho(seed, exponent, inde
     assert rho == pytest.approx(definite[0], rel=1e-12)
     L = _from_band(ab)
     np.testing.assert_allclose(L @ L.T, H + rho * penalty, atol=1e-9 * scale)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1), st.sampled_from([0, 2]), st.lists(st.integers(-4, 30), min_size=1, max_size=12)
+)
+def test_the_working_set_keeps_the_schur_complement_of_its_rows(seed, m_s, changes):
+    """The step QP's working set (``_WorkingSet``) after bounds join and leave, against a dense assembly.
+
+    Truth: H dense from its interval blocks, X = H⁻¹Aᵀ by numpy's dense solve of the rows A
+    (the via rows, then the working bounds' Bézier-point rows assembled here from
+    ``_BEZIER``), K = [[H_ss − H_csᵀH⁻¹H_cs, −H_csᵀX], [·ᵀ, −A X]] (no time column on the
+    rows here), and the system's step against the dense KKT matrix's solve. ``changes``: a
+    non-negative value adds that bound of the unheld ones (in order), a negative one removes
+    the working bound of index −1 − value (when there).
+    """
+    from types import SimpleNamespace
+
+    from planner.trajopt.hand_newton import _BEZIER, _Bounds, _WorkingSet
+
+    rng = np.random.default_rng(seed)
+    n, layout = 2, Layout(2, 17)  # 28 variables: the rows (≤ 17) stay independent
+    spline = Spline(layout, end_free=True)
+    N, P = layout.intervals, spline.P
+    M = rng.normal(size=(N, 4 * n, 4 * n))
+    blocks = (np.einsum("kij,klj->kil", M, M) + 1e-1 * np.eye(4 * n)).reshape(N, 4, n, 4, n)
+    H = _dense(spline, blocks)
+    factor = np.linalg.cholesky(H)  # its band, as cholesky_banded's lower storage
+    ab = np.zeros((4 * n, P * n))
+    for d in range(4 * n):
+        ab[d, : P * n - d] = np.diagonal(factor, -d)
+    A_via = rng.normal(size=(3, P * n))
+    H_cs, A_s = rng.normal(size=(P * n, m_s)), rng.normal(size=(3, m_s))
+    H_ss = H_cs.T @ np.linalg.solve(H, H_cs) + np.eye(m_s)  # the times' Schur block positive definite
+    bounds = _Bounds(spline, np.full((3 * N + 1, n), -1.0), np.ones((3 * N + 1, n)))
+    candidates = [(int(p), j) for p in np.nonzero(bounds.movable)[0][::4] for j in range(n)]
+    bounds.active = [(p, j, 1) for p, j in candidates[:2]]  # held at the start
+    pb = SimpleNamespace(bounds=bounds, n=n)
+    work = _WorkingSet(pb, ab, A_via, A_s, (H_cs, H_ss))
+    for change in changes:
+        if change >= 0:
+            held = {(p, j) for p, j, _ in bounds.active}
+            free = [c for c in candidates if c not in held and not bounds.determined(*c)]  # as the QP picks
+            p, j = free[change % len(free)]
+            bounds.active.append((p, j, -1))
+            work.add(p, j)
+        elif -1 - change < len(bounds.active):
+            del bounds.active[-1 - change]
+            work.remove(-1 - change)
+    rows = []
+    for p, j, _ in bounds.active:  # b_pj = Σ_a coef_a c_{k+a, j} over the variable control points
+        row = np.zeros(P * n)
+        for a, coefficient in enumerate(_BEZIER[p % 3] if p < 3 * N else [0.0, 1.0, 4.0, 1.0]):
+            block = spline.slots[bounds.k[p], a]
+            if block >= 0:
+                row[block * n + j] += coefficient if p < 3 * N else coefficient / 6.0
+        rows.append(row)
+    A = np.vstack([A_via, *rows])
+    X = np.linalg.solve(H, A.T)
+    K12 = np.vstack([A_s, np.zeros((len(rows), m_s))]).T - H_cs.T @ X
+    K = np.block([[H_ss - H_cs.T @ np.linalg.solve(H, H_cs), K12], [K12.T, -A @ X]])
+    scale = max(1.0, float(np.max(np.abs(K))))
+    np.testing.assert_allclose(work.K, K, rtol=0.0, atol=1e-9 * scale)
+    kkt = work.system()
+    np.testing.assert_allclose(kkt.A, A, rtol=0.0, atol=1e-15)
+    np.testing.assert_allclose(kkt.X, X, rtol=0.0, atol=1e-9 * max(1.0, float(np.max(np.abs(X)))))
+    # a step against the dense KKT system [H H_cs Aᵀ; H_csᵀ H_ss A_sᵀ; A A_s 0]
+    r_c, r_s, r_g = rng.normal(size=P * n), rng.normal(size=m_s), rng.normal(size=A.shape[0])
+    A_s_all = np.vstack([A_s, np.zeros((len(rows), m_s))])
+    dense = np.block(
+        [
+            [H, H_cs, A.T],
+            [H_cs.T, H_ss, A_s_all.T],
+            [A, A_s_all, np.zeros((A.shape[0], A.shape[0]))],
+        ]
+    )
+    truth = np.linalg.solve(dense, -np.r_[r_c, r_s, r_g])
+    d_c, d_s, lam = kkt.step(r_c, r_s, r_g)
+    scale = max(1.0, float(np.max(np.abs(truth))))
+    np.testing.assert_allclose(np.r_[d_c, d_s, lam], truth, rtol=0.0, atol=1e-7 * scale)

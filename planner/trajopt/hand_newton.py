@@ -77,12 +77,11 @@ import json
 import os
 import re
 import time
-import warnings
 import weakref
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import LinAlgError, LinAlgWarning, cho_solve_banded, cholesky_banded, lu_factor, lu_solve
+from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded, get_lapack_funcs
 
 from planner._native import (
     cache_dir,
@@ -141,6 +140,9 @@ _PROJECTED = 1e-12
 #: after 5 more), one rose first (0.03 → 0.05, then 2e-16 after 4 more).
 _STALLED = 4
 _DIVERGED = 1e-9
+#: LAPACK's LU factorization and solve (:class:`_Kkt`), as ``scipy.linalg.lu_factor`` and
+#: ``lu_solve`` call them.
+_GETRF, _GETRS = get_lapack_funcs(("getrf", "getrs"), (np.zeros(1),))
 
 
 def _b_matrix(h: float) -> np.ndarray:
@@ -1269,45 +1271,30 @@ def _qp_step(
         kkt = _Kkt(factor, A_via, A_s, H_cs, H_ss)
         return (*kkt.step(grad, np.zeros(m_s), g_via), kkt)
     zero_s = np.zeros(m_s)
-    # H⁻¹ of the via rows and the time blocks, and of each bound's row (by (point, joint)):
-    # the working set changes by one bound at a time, the factor not at all
-    solved = cho_solve_banded((factor, True), np.column_stack([A_via.T, H_cs]), check_finite=False)
-    X_via, X_s = solved[:, :m_via], solved[:, m_via:]
-    X_bound: dict[tuple[int, int], np.ndarray] = {}
+    work = _WorkingSet(pb, factor, A_via, A_s, H_time)
     V = bounds.values(C)  # the points at C, fixed within the QP (as H⁻¹∇f)
     y_grad = cho_solve_banded((factor, True), grad, check_finite=False)
-
-    def system() -> _Kkt:
-        """Return the KKT system of the via rows and the working bounds."""
-        missing = [(p, j) for p, j, _ in bounds.active if (p, j) not in X_bound]
-        if missing:
-            rows = np.vstack([bounds.jacobian(p, j, n)[0] for p, j in missing])
-            for key, x in zip(
-                missing, cho_solve_banded((factor, True), rows.T, check_finite=False).T, strict=True
-            ):
-                X_bound[key] = x
-        A = np.vstack([A_via, *(bounds.jacobian(p, j, n)[0] for p, j, _ in bounds.active)])
-        A_all_s = np.vstack([A_s, np.zeros((len(bounds.active), m_s))])
-        X = np.column_stack([X_via, *(X_bound[p, j] for p, j, _ in bounds.active)])
-        return _Kkt(factor, A, A_all_s, H_cs, H_ss, solved=(X, X_s))
+    unheld = bounds.unheld()  # kept with the working set
 
     def minimizer() -> tuple:
         """Return the working set's equality QP solved: (KKT system, d_c, d_s, λ)."""
-        kkt = system()
-        return (kkt, *kkt.step(grad, zero_s, np.r_[g_via, bounds.residuals(V)], y=y_grad))
+        kkt = work.system()
+        return (kkt, *kkt.step(grad, zero_s, np.concatenate([g_via, bounds.residuals(V)]), y=y_grad))
 
     kkt, d_c, d_s, lam = minimizer()
     if _wrong_sign(pb, lam, grad) is not None:  # not a dual feasible start: the via rows alone
+        for p, j, _ in bounds.active:
+            unheld[p, j] = True
         bounds.active = []
+        work.clear()
         kkt, d_c, d_s, lam = minimizer()
     entering: tuple[int, int, int] | None = None  # the bound entering
     for _ in range(_QP_ITER):
-        D = spline.control_points(d_c.reshape(spline.P, n), np.zeros(n), np.zeros(n))
-        W = V + bounds.values(D)
+        W = V + bounds.coefficient_matrix @ d_c.reshape(spline.P, n)  # the points at C + d
         if entering is None:  # the most violated bound (not one the working set determines)
-            excess = np.where(bounds.unheld(), np.maximum(W - bounds.hi, bounds.lo - W), -np.inf)
+            excess = np.where(unheld, np.maximum(W - bounds.hi, bounds.lo - W), -np.inf)
             while True:
-                p, j = (int(i) for i in np.unravel_index(int(np.argmax(excess)), excess.shape))
+                p, j = divmod(int(np.argmax(excess)), n)
                 if excess[p, j] <= _BEYOND:
                     return d_c, d_s, lam, kkt
                 if not bounds.determined(p, j):
@@ -1317,11 +1304,8 @@ def _qp_step(
         p, j, side = entering
         violation = side * (W[p, j] - (bounds.hi[p, j] if side > 0 else bounds.lo[p, j]))
         row = side * bounds.jacobian(p, j, n)[0][0]
-        if (p, j) not in X_bound:
-            X_bound[p, j] = cho_solve_banded(
-                (factor, True), bounds.jacobian(p, j, n)[0][0], check_finite=False
-            )
-        z_c, z_s, r = kkt.step(row, zero_s, np.zeros(lam.size), y=side * X_bound[p, j])
+        x = side * work.solved(p, j)
+        z_c, z_s, r = kkt.step(row, zero_s, np.zeros(lam.size), y=x)
         slope = float(row @ z_c)  # < 0: the entering bound's violation falls along z
         # the working bounds' multipliers (side × λ ≥ 0) along t: the first to reach 0 leaves
         signs = np.array([sd for _, _, sd in bounds.active])
@@ -1331,19 +1315,23 @@ def _qp_step(
         leaving = int(np.argmin(ratios)) if ratios.size else -1
         t_dual = float(ratios[leaving]) if ratios.size else np.inf
         # a bound dependent on the working set does not move along z: no primal step
-        t_primal = violation / -slope if slope < -1e-12 * float(row @ (side * X_bound[p, j])) else np.inf
+        t_primal = violation / -slope if slope < -1e-12 * float(row @ x) else np.inf
         t = min(t_dual, t_primal)
         if not np.isfinite(t):  # no multiplier restores the bound: the rows and bounds conflict
             return None
         d_c, d_s, lam = d_c + t * z_c, d_s + t * z_s, lam + t * r
         if t_primal <= t_dual:  # the bound holds: it joins the set
             bounds.active.append(entering)
+            unheld[p, j] = False
+            work.add(p, j)
             entering = None
             kkt, d_c, d_s, lam = minimizer()
         else:  # a working bound's multiplier reached 0: it leaves; the same bound goes on entering
-            del bounds.active[leaving]
+            gone = bounds.active.pop(leaving)
+            unheld[gone[0], gone[1]] = True
+            work.remove(leaving)
             lam = np.delete(lam, m_via + leaving)
-            kkt = system()
+            kkt = work.system()
     return None
 
 
@@ -1440,43 +1428,120 @@ class _Kkt:
 
     Solves  H d_c + H_cs d_s + Aᵀλ = −r_c,  H_sc d_c + H_ss d_s + A_sᵀλ = −r_s,
     A d_c + A_s d_s = −r_g  by eliminating d_c = −H⁻¹(r_c + H_cs d_s + Aᵀλ): the rest is a
-    small dense system K in (d_s, λ), LU-factored once, equilibrated (D K D, D = diag of
+    small dense system K in (d_s, λ), LU-factored once (LAPACK ``getrf``, as
+    ``scipy.linalg.lu_factor``, without its wrappers' checks: ~40 µs a system less, 300–700
+    systems a run in the benchmark's hand-position cases), equilibrated (D K D, D = diag of
     1 / √(the rows' largest |K|): the free times' block is ~10¹³ times the rows' in the
     benchmark's free-time case); a pivot of D K D below 10⁻¹⁴ of the largest counts as
     dependent rows.
     """
 
-    def __init__(self, factor, A, A_s, H_cs, H_ss, *, solved=None):
-        """``solved``: (H⁻¹Aᵀ, H⁻¹H_cs) where the caller has them, else solved here."""
+    def __init__(self, factor, A, A_s, H_cs, H_ss, *, solved=None, schur=None):
+        """``solved``: (H⁻¹Aᵀ, H⁻¹H_cs) and ``schur``: K where the caller has them, else computed here."""
         self.factor, self.A, self.H_cs = factor, A, H_cs
         self.m_s = A_s.shape[1]
         if solved is None:
             both = cho_solve_banded((factor, True), np.column_stack([A.T, H_cs]), check_finite=False)
             solved = both[:, : A.shape[0]], both[:, A.shape[0] :]
         self.X, self.Xs = solved
-        if self.m_s:
-            K12 = A_s.T - H_cs.T @ self.X
-            K = np.block([[H_ss - H_cs.T @ self.Xs, K12], [K12.T, -A @ self.X]])
-        else:
-            K = -A @ self.X
-        with warnings.catch_warnings():  # an exact zero pivot: raised below
-            warnings.simplefilter("ignore", LinAlgWarning)
-            self.scale = 1.0 / np.sqrt(np.maximum(np.max(np.abs(K), axis=1, initial=0.0), 1e-300))
-            self.lu = lu_factor(self.scale[:, None] * K * self.scale, check_finite=False)
-        pivots = np.abs(np.diag(self.lu[0]))
+        K = _schur(A, A_s, H_cs, H_ss, *solved) if schur is None else schur
+        self.scale = 1.0 / np.sqrt(np.maximum(np.max(np.abs(K), axis=1, initial=0.0), 1e-300))
+        lu, piv, _ = _GETRF(self.scale[:, None] * K * self.scale)  # info > 0: an exact zero pivot, below
+        self.lu = lu, piv
+        pivots = np.abs(np.diag(lu))
         tiny = np.min(pivots, initial=1.0) <= 1e-14 * np.max(pivots, initial=1.0)
-        if not np.all(np.isfinite(self.lu[0])) or tiny:
+        if not np.all(np.isfinite(lu)) or tiny:
             raise LinAlgError("the rows are linearly dependent")
 
     def step(self, r_c, r_s, r_g, *, y=None):
         """Return (d_c, d_s, λ) for the right-hand sides (r_c, r_s, r_g); ``y``: H⁻¹r_c if known."""
         if y is None:
             y = cho_solve_banded((self.factor, True), r_c, check_finite=False)
-        top = -r_s + self.H_cs.T @ y if self.m_s else np.zeros(0)
-        sol = self.scale * lu_solve(self.lu, self.scale * np.r_[top, -r_g + self.A @ y])
+        rhs = -r_g + self.A @ y
+        if self.m_s:
+            rhs = np.concatenate([-r_s + self.H_cs.T @ y, rhs])
+        sol = self.scale * _GETRS(*self.lu, self.scale * rhs)[0]
         d_s, lam = sol[: self.m_s], sol[self.m_s :]
         d_c = -(y + self.Xs @ d_s + self.X @ lam)
         return d_c, d_s, lam
+
+
+def _schur(A, A_s, H_cs, H_ss, X, Xs) -> np.ndarray:
+    """Return :class:`_Kkt`'s K = [[H_ss − H_csᵀXs, A_sᵀ − H_csᵀX], [·ᵀ, −A X]] (X = H⁻¹Aᵀ, Xs = H⁻¹H_cs)."""
+    if not A_s.shape[1]:
+        return -A @ X
+    K12 = A_s.T - H_cs.T @ X
+    return np.block([[H_ss - H_cs.T @ Xs, K12], [K12.T, -A @ X]])
+
+
+class _WorkingSet:
+    """The step QP's working set (:func:`_qp_step`): its rows, their H⁻¹ and :class:`_Kkt`'s K, kept.
+
+    Rows A: the via rows, then the bounds of ``pb.bounds.active`` in its order; X = H⁻¹Aᵀ; K
+    (free times first, :func:`_schur`). A bound joining (row a, x = H⁻¹a; its A_s row 0)
+    borders K with one row and column, k = (−H_csᵀx, −A x) with −aᵀx on the diagonal; one
+    leaving takes its row and column out. Before, A, X and K = −A X were assembled again at
+    every change (~0.3 ms each on the benchmark's hand-position cases, 300–700 changes a run):
+    now the products with one row. H⁻¹ of each bound's row is kept by (point, joint).
+    """
+
+    def __init__(self, pb: _Problem, factor, A_via: np.ndarray, A_s: np.ndarray, H_time):
+        bounds, n = pb.bounds, pb.n
+        assert bounds is not None  # asked only with bounds
+        self.factor, self.bounds, self.n = factor, bounds, n
+        self.A_s, (self.H_cs, self.H_ss) = A_s, H_time
+        self.m_s, self.m_via = A_s.shape[1], A_via.shape[0]
+        size, width = self.m_via + bounds.lo.size, A_via.shape[1]  # at most every bound held
+        self.A, self.XT = np.empty((size, width)), np.empty((size, width))
+        held = [(p, j) for p, j, _ in bounds.active]
+        columns = [A_via.T, self.H_cs, *(bounds.jacobian(p, j, n)[0][0] for p, j in held)]
+        solved = cho_solve_banded((factor, True), np.column_stack(columns), check_finite=False)
+        self.Xs = solved[:, self.m_via : self.m_via + self.m_s]
+        self._solved = {key: solved[:, self.m_via + self.m_s + i] for i, key in enumerate(held)}
+        self.m = self.m_via + len(held)
+        self.A[: self.m_via], self.XT[: self.m_via] = A_via, solved[:, : self.m_via].T
+        for i, key in enumerate(held, start=self.m_via):
+            self.A[i], self.XT[i] = bounds.jacobian(*key, n)[0][0], self._solved[key]
+        A_all_s = np.vstack([A_s, np.zeros((len(held), self.m_s))])
+        self.K = _schur(self.A[: self.m], A_all_s, self.H_cs, self.H_ss, self.XT[: self.m].T, self.Xs)
+
+    def solved(self, p: int, j: int) -> np.ndarray:
+        """Return H⁻¹ of bound (p, j)'s row (kept)."""
+        if (p, j) not in self._solved:
+            row = self.bounds.jacobian(p, j, self.n)[0][0]
+            self._solved[p, j] = cho_solve_banded((self.factor, True), row, check_finite=False)
+        return self._solved[p, j]
+
+    def add(self, p: int, j: int) -> None:
+        """Append bound (p, j)'s row (the caller appends it to the active set)."""
+        m, x = self.m, self.solved(p, j)
+        self.A[m], self.XT[m] = self.bounds.jacobian(p, j, self.n)[0][0], x
+        self.m = m + 1
+        column = -(self.A[: m + 1] @ x)
+        if self.m_s:
+            column = np.concatenate([-(self.H_cs.T @ x), column])
+        size = column.size
+        K = np.empty((size, size))
+        K[:-1, :-1], K[:-1, -1], K[-1] = self.K, column[:-1], column
+        self.K = K
+
+    def remove(self, i: int) -> None:
+        """Take out the working bound of index i (the caller deletes it from the active set)."""
+        row, m = self.m_via + i, self.m
+        self.A[row : m - 1], self.XT[row : m - 1] = self.A[row + 1 : m], self.XT[row + 1 : m]
+        self.m = m - 1
+        keep = np.delete(np.arange(self.K.shape[0]), self.m_s + row)
+        self.K = self.K[np.ix_(keep, keep)]
+
+    def clear(self) -> None:
+        """Keep the via rows alone (the caller empties the active set)."""
+        self.m = self.m_via
+        self.K = self.K[: self.m_s + self.m_via, : self.m_s + self.m_via]
+
+    def system(self) -> _Kkt:
+        """Return the working set's KKT system, factored."""
+        A, X = self.A[: self.m], self.XT[: self.m].T
+        return _Kkt(self.factor, A, self.A_s, self.H_cs, self.H_ss, solved=(X, self.Xs), schur=self.K)
 
 
 def _ordered(s: np.ndarray) -> bool:
