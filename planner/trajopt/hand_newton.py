@@ -542,6 +542,7 @@ class _Bounds:
             self.points[np.arange(self.k.size), self.k + a] = self.coef[:, a]
         # rows()'s Jacobians, by (point, joint)
         self._jacobians: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._determined: dict[tuple[frozenset, int], bool] = {}  # determined()'s answers, by points
 
     def values(self, C: np.ndarray) -> np.ndarray:
         """Return the Bézier points (3N + 1, n) of control points C (N + 3, n) (linear in C)."""
@@ -594,11 +595,20 @@ class _Bounds:
         exact to rounding and any other point is ≥ ~0.1 away). Asked only of a point about to
         join the set (:func:`_qp_step`, :meth:`activate_beyond`): a step's QP changes the set
         by one bound at a time, and a mask of every determined point, rebuilt at each change,
-        took 76 of 534 ms CPU on the benchmark's given-time seed 4 (785 rebuilds).
+        took 76 of 534 ms CPU on the benchmark's given-time seed 4 (785 rebuilds). The answers
+        are kept by (held points, p) (the coefficients are the same for every joint): the
+        steps of a run ask the same ones again (~30 µs each, the SVD).
         """
         held = [pp for pp, jj, _ in self.active if jj == j]
         if not held:
             return False
+        key = (frozenset(held), p)  # the same coefficients for every joint: the answer by points
+        if key not in self._determined:
+            self._determined[key] = self._spanned(held, p)
+        return self._determined[key]
+
+    def _spanned(self, held: list[int], p: int) -> bool:
+        """Tell whether point p's coefficients combine the ``held`` points' (:meth:`determined`)."""
         rows = self.coefficient_matrix[held]
         support = np.any(rows != 0.0, axis=0)
         c = self.coefficient_matrix[p]
@@ -1393,7 +1403,9 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
             g_try, A_try = pb.stacked_rows(C_try, s_try)
             carried = g_try.size - m - (0 if working is None else len(working))  # rows of bounds held here
-            off = float(np.max(np.abs(np.r_[g_try[:m], g_try[g_try.size - carried :]]), initial=0.0))
+            off = float(
+                np.max(np.abs(np.concatenate([g_try[:m], g_try[g_try.size - carried :]])), initial=0.0)
+            )
             if since == _STALLED and off > max(first / 2, _DIVERGED):  # not converging: a shorter step
                 break
             first, since = min(first, off), since + 1
@@ -1410,9 +1422,9 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
                     if merit <= merit_0 + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
                         return C_try, s_try, alpha
                     break
-            target = np.r_[
-                g_try[:m], g_try[m : m + held] - (1.0 - alpha) * r_b, g_try[g_try.size - carried :]
-            ]
+            target = np.concatenate(
+                [g_try[:m], g_try[m : m + held] - (1.0 - alpha) * r_b, g_try[g_try.size - carried :]]
+            )
             try:
                 c_try = c_try - (X @ np.linalg.solve(A_try @ X, target)).reshape(P, n)
             except np.linalg.LinAlgError:  # dependent rows at the trial point: a shorter step
@@ -1546,7 +1558,7 @@ class _WorkingSet:
 
 def _ordered(s: np.ndarray) -> bool:
     """Whether the normalized times keep :data:`~planner.trajopt.via.MIN_GAP` from each other and the ends."""
-    gaps = np.diff(np.r_[0.0, s, 1.0])
+    gaps = np.diff(np.concatenate([[0.0], s, [1.0]]))
     return bool(np.all(gaps >= MIN_GAP))
 
 
