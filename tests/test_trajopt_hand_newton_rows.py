@@ -16,8 +16,12 @@ from planner.trajopt import Via
 # ruff: noqa: F811 (`arm`, the fixture imported above, is every function's first argument)
 
 
-def _problem(arm, seed: int):
-    """Return (problem, C, s): hand, configuration (with a stop) and target rows, bounds active."""
+def _problem(arm, seed: int, end_free: bool = True):
+    """Return (problem, C, s): hand, configuration (with a stop) and target rows, bounds active.
+
+    Without ``end_free``, the end configuration QG fixed and no target row. The via times
+    from 0.02: the first intervals' fixed control points (q0) are in the rows' windows too.
+    """
     from planner.trajopt import hand_newton
     from planner.trajopt.hand_newton import Spline
     from planner.trajopt.transcription import Layout
@@ -26,18 +30,20 @@ def _problem(arm, seed: int):
     functions = hand_newton._functions(arm, layout.intervals)
     if functions is None:
         pytest.skip("no compiled interval functions (PLANNER_COMPILE=0 or no compiler)")
-    spline = Spline(layout, end_free=True)
+    spline = Spline(layout, end_free=end_free)
     rng = np.random.default_rng(seed)
     path = Q0 + np.linspace(0.0, 1.0, layout.intervals + 3)[:, None] ** 2 * (QG - Q0)
     path = path + rng.uniform(-0.05, 0.05, path.shape)
-    C = spline.control_points(spline.variables(path), Q0, None)
-    s = np.sort(rng.uniform(0.1, 0.9, 3))
+    q_end = None if end_free else QG
+    C = spline.control_points(spline.variables(path), Q0, q_end)
+    s = np.sort(rng.uniform(0.02, 0.98, 3))
     via = (
         Via.hand(arm.position(QG), t=s[0] * T),
         Via.joint(QG, t=s[1] * T, stop=True),
         Via.hand(arm.position(Q0), t=s[2] * T),
     )
-    pb = hand_newton._Problem(arm, spline, Q0, None, via, arm.position(QG), 1e-4, functions)
+    target = arm.position(QG) if end_free else None
+    pb = hand_newton._Problem(arm, spline, Q0, q_end, via, target, 1e-4, functions)
     bounds = hand_newton._Bounds(spline, np.zeros((1, 1)), np.zeros((1, 1)))
     V = bounds.values(C)
     bounds.lo, bounds.hi = V - 1.0, V + 1.0
@@ -48,10 +54,10 @@ def _problem(arm, seed: int):
     return pb, C, s
 
 
-@settings(max_examples=8, deadline=None)
-@given(seed=st.integers(0, 2**16))
-def test_stacked_rows_are_the_rows_and_their_jacobian(arm, seed):
-    pb, C, s = _problem(arm, seed)
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2**16), end_free=st.booleans())
+def test_stacked_rows_are_the_rows_and_their_jacobian(arm, seed, end_free):
+    pb, C, s = _problem(arm, seed, end_free)
     sp = pb.spline
     g, A = pb.stacked_rows(C, s)
     g_rows, rows, _ = pb.evaluate_rows(C, s, jacobian=True)
@@ -60,7 +66,7 @@ def test_stacked_rows_are_the_rows_and_their_jacobian(arm, seed):
     c = sp.variables(C)
     eps = 1e-6
     for d in np.random.default_rng(seed).standard_normal((3, *c.shape)):
-        plus = pb.stacked_rows(sp.control_points(c + eps * d, Q0, None), s)[0]
-        minus = pb.stacked_rows(sp.control_points(c - eps * d, Q0, None), s)[0]
+        plus = pb.stacked_rows(sp.control_points(c + eps * d, Q0, pb.q_end), s)[0]
+        minus = pb.stacked_rows(sp.control_points(c - eps * d, Q0, pb.q_end), s)[0]
         fd = (plus - minus) / (2 * eps)
         assert np.allclose(A @ d.ravel(), fd, rtol=1e-6, atol=1e-7 * max(1.0, float(np.max(np.abs(fd)))))

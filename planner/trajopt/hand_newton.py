@@ -683,6 +683,17 @@ class _Problem:
         self.orders = [self.order(kind) for kind, _, _ in self.rows]
         self.offsets = np.cumsum([0] + [3 if kind == "position" else n for kind, _, _ in self.rows])
         self.position_rows = [r for r, (kind, _, _) in enumerate(self.rows) if kind == "position"]
+        # stacked_rows' layout: the position groups' and the joint groups' rows in g, and their values
+        self._joint_rows = [r for r, (kind, _, _) in enumerate(self.rows) if kind != "position"]
+        self._position_index = np.array(
+            [self.offsets[r] + i for r in self.position_rows for i in range(3)], dtype=int
+        )
+        self._joint_index = np.array(
+            [self.offsets[r] + i for r in self._joint_rows for i in range(n)], dtype=int
+        )
+        self._position_values = np.array([self.rows[r][1] for r in self.position_rows]).reshape(-1, 3)
+        self._joint_values = np.array([self.rows[r][1] for r in self._joint_rows]).reshape(-1, n)
+        self._scatters: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # _scatter() by intervals
         self.eye = np.eye(n)
         self.functions = functions
         self._control_point_fk: _Buffered | None = None
@@ -750,17 +761,30 @@ class _Problem:
         """Return the rows' values g (m + active bounds,) and Jacobian (·, P n) in c, stacked.
 
         The values and Jacobian of :meth:`evaluate_rows` (``jacobian=True``), from the same
-        :meth:`_row_groups`, written into one array: the line search's projections
-        (:func:`_line_search`), without the per-group records.
+        :meth:`_points` and FK, written into one array: the line search's projections
+        (:func:`_line_search`), without the per-group records. The Jacobian's entries
+        D_ri b_a of every group in one scatter (:meth:`_scatter`, summed where a fixed end
+        repeats a variable block, in the order :meth:`Spline.gather` adds them): 55 µs a call
+        against 86 µs group by group (interleaved, seed 4 given, 6 hand rows and 5 active bounds).
         """
         sp, n = self.spline, self.n
         active = [] if self.bounds is None else self.bounds.active
-        A = np.zeros((self.size + len(active), sp.P * n))
-        g = np.empty(A.shape[0])
-        for r, (k, b, _, value, D, _) in enumerate(self._row_groups(C, s)):
-            lo, hi = self.offsets[r], self.offsets[r + 1]
-            g[lo:hi] = value
-            sp.gather(D[:, None, :] * b[None, :, None], k, out=A[lo:hi])
+        ks, bs, _, Q = self._points(C, s)
+        g = np.empty(self.size + len(active))
+        values = []  # the Jacobian's entries, in the scatter's order
+        if self.position_rows:
+            P_all, J_all = self.point_jacobian(Q[self.position_rows].T)
+            g[self._position_index] = (P_all.reshape(-1, 3) - self._position_values).ravel()
+            J = J_all.reshape(-1, n, 3).transpose(0, 2, 1)  # (M, 3, n)
+            values.append((J[:, :, None, :] * bs[self.position_rows][:, None, :, None]).ravel())
+        if self._joint_rows:
+            g[self._joint_index] = (Q[self._joint_rows] - self._joint_values).ravel()
+            values.append(np.repeat(bs[self._joint_rows][:, None, :], n, axis=1).ravel())
+        index, used = self._scatter(ks)
+        A = np.zeros((g.size, sp.P * n))
+        A[: self.size] = np.bincount(
+            index, weights=np.concatenate(values)[used], minlength=self.size * sp.P * n
+        ).reshape(self.size, sp.P * n)
         if active:
             bounds = self.bounds
             assert bounds is not None  # active is empty without bounds
@@ -768,6 +792,49 @@ class _Problem:
             for row, (p, j, _) in enumerate(active, start=self.size):
                 A[row] = bounds.jacobian(p, j, n)[0][0]
         return g, A
+
+    def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return (flat indices into the rows' Jacobian (m, P n), mask of the entries on variables) at ks.
+
+        The entries in :meth:`stacked_rows`' order: the position groups' (group, row, a, joint),
+        then the joint groups' (group, joint, a) (their D = I: the diagonal alone). Kept by ks.
+        """
+        key = ks.tobytes()
+        if key not in self._scatters:
+            n, width = self.n, self.spline.P * self.n
+            slots = self.spline.slots[ks]  # (G, 4)
+            parts = []
+            if self.position_rows:
+                rows = self.offsets[self.position_rows][:, None, None, None] + np.arange(3)[:, None, None]
+                blocks = slots[self.position_rows][:, None, :, None]
+                index = rows * width + blocks * n + np.arange(n)  # (M, 3, 4, n)
+                parts.append((index, np.broadcast_to(blocks >= 0, index.shape)))
+            if self._joint_rows:
+                joint = np.arange(n)[:, None]
+                rows = self.offsets[self._joint_rows][:, None, None] + joint
+                blocks = slots[self._joint_rows][:, None, :]
+                index = rows * width + blocks * n + joint  # (groups, n, 4)
+                parts.append((index, np.broadcast_to(blocks >= 0, index.shape)))
+            index = np.concatenate([i.ravel() for i, _ in parts])
+            used = np.concatenate([u.ravel() for _, u in parts])
+            self._scatters[key] = index[used], used
+        return self._scatters[key]
+
+    def _points(self, C: np.ndarray, s: np.ndarray) -> tuple:
+        """Return (ks (G,), bs (G, 4), windows (G, 4, n), Q (G, n)) of the row groups at C, s.
+
+        Per group its interval k, the basis b of its derivative order at its time, the
+        window C[k : k + 4] and q^(order)(s) = b · window (one product for all groups).
+        """
+        sp = self.spline
+        ks, bs = [], []
+        for (_, _, i), order in zip(self.rows, self.orders, strict=True):
+            k, b = sp.basis(1.0 if i is None else float(s[i]), order)
+            ks.append(k)
+            bs.append(b)
+        k_all, b_all = np.array(ks), np.array(bs)
+        windows = C[k_all[:, None] + np.arange(4)]
+        return k_all, b_all, windows, np.einsum("ga,gaj->gj", b_all, windows)
 
     def _row_groups(self, C: np.ndarray, s: np.ndarray, lam=None) -> list[tuple]:
         """Return per row group (k, b, window, g, D, H): its values and derivatives in q at C, s.
@@ -777,21 +844,18 @@ class _Problem:
         hand position weighted by its multipliers (position rows; else None). The hand
         positions of every position row in one call of the mapped FK functions.
         """
-        sp, n = self.spline, self.n
-        points = []  # per row group: (k, b, window, q)
-        for (_, _, i), order in zip(self.rows, self.orders, strict=True):
-            k, b = sp.basis(1.0 if i is None else float(s[i]), order)
-            points.append((k, b, C[k : k + 4], b @ C[k : k + 4]))
-        hand = [points[r][3] for r in self.position_rows]
+        n = self.n
+        ks, bs, windows, Q = self._points(C, s)
+        hand = Q[self.position_rows].T
         P_all, J_all, H_all = np.zeros(0), np.zeros(0), None
-        if hand and lam is not None:
+        if self.position_rows and lam is not None:
             ell = np.column_stack([lam[self.offsets[r] : self.offsets[r] + 3] for r in self.position_rows])
-            P_all, J_all, H_all = self.point(np.column_stack(hand), ell)
-        elif hand:
-            P_all, J_all = self.point_jacobian(np.column_stack(hand))
+            P_all, J_all, H_all = self.point(hand, ell)
+        elif self.position_rows:
+            P_all, J_all = self.point_jacobian(hand)
         out = []
         m = 0  # the position rows' index among them
-        for (kind, value, _), (k, b, window, q) in zip(self.rows, points, strict=True):
+        for r, (kind, value, _) in enumerate(self.rows):
             Hp = None
             if kind == "position":
                 g = P_all[3 * m : 3 * m + 3] - value
@@ -800,8 +864,8 @@ class _Problem:
                     Hp = H_all[n * n * m : n * n * (m + 1)].reshape(n, n)
                 m += 1
             else:
-                g, D = q - value, self.eye
-            out.append((k, b, window, g, D, Hp))
+                g, D = Q[r] - value, self.eye
+            out.append((int(ks[r]), bs[r], windows[r], g, D, Hp))
         return out
 
     def evaluate_rows(self, C, s, *, jacobian: bool = False, lam=None, blocks=None, free=None):
