@@ -328,19 +328,20 @@ def _residual_jacobian(arm):
 
 
 def _library_key(arm, label: str) -> str:
-    """Return the cache key of an arm's compiled functions ``label`` ("interval" or "residual").
+    """Return the cache key of an arm's compiled functions ``label`` ("interval", "residual" or "point").
 
-    From the arm, CasADi's version, the sources that build them and their compiler flags
-    (the residual Jacobian's: also this module, which writes it).
+    From the label, the arm, CasADi's version, the sources that build them and their compiler
+    flags (the residual Jacobian's and the hand point's: also this module, which writes them).
     """
     import casadi as ca
 
     from planner.trajopt import nlp
 
     sources = (
-        nlp._SOURCES[:1] + nlp._SOURCES[2:] + ((os.path.abspath(__file__),) if label == "residual" else ())
+        nlp._SOURCES[:1] + nlp._SOURCES[2:] + ((os.path.abspath(__file__),) if label != "interval" else ())
     )
     record = {
+        "label": label,  # the residual and point libraries have the same sources
         "arm": nlp._arm_record(arm)[:4],
         "casadi": ca.__version__,  # type: ignore[attr-defined]  # casadi.pyi omits __version__
         "sources": [file_digest(path) for path in sources],
@@ -421,10 +422,34 @@ def _residual_library(arm):
     return None if library is None else ca.external("residual_jacobian", library)
 
 
+def _point_library(arm):
+    """Return :func:`_hand_point`'s two Functions compiled (CasADi externals), or None.
+
+    The same values to the bit as CasADi's virtual machine, faster: mapped over the 6 hand
+    rows of the benchmark's cases (ARMAR), the hand positions and Jacobians in ~3 µs a call
+    against ~8 µs, with the curvature ~6 against ~35 (the line search's projections call
+    the first ~1000 times a run).
+    """
+    import casadi as ca
+
+    from planner.trajopt import nlp
+
+    def build():
+        tag = re.sub(r"[^A-Za-z0-9]+", "_", f"hand_point_{arm.name}_{arm.n}")
+        compiled = nlp._compiled(list(_hand_point(arm)), tag)
+        return None if compiled is None else compiled[1]
+
+    library = _recorded_library(arm, "point", build)
+    if library is None:
+        return None
+    return ca.external("hand_point", library), ca.external("hand_point_jacobian", library)
+
+
 def _functions(arm, N: int) -> dict | None:
     """Return the arm's Functions for N intervals, or None (no compiled derivatives).
 
-    {"point", "point_jacobian": :func:`_hand_point`, "maps": the interval cost, its
+    {"point", "point_jacobian": :func:`_hand_point` (compiled, :func:`_point_library`; else
+    CasADi's virtual machine), "maps": the interval cost, its
     gradient and Hessian mapped over N intervals, "residual_jacobian": :func:`_residual_jacobian`
     mapped over them (compiled, :func:`_residual_library`; else CasADi's virtual machine)}.
     """
@@ -432,7 +457,7 @@ def _functions(arm, N: int) -> dict | None:
 
     per_arm = _FUNCTIONS.setdefault(arm, {})
     if "hand_point" not in per_arm:
-        per_arm["hand_point"] = _hand_point(arm)
+        per_arm["hand_point"] = _point_library(arm) or _hand_point(arm)
         per_arm["library"] = _interval_library(arm)
     if per_arm["library"] is None:
         return None
