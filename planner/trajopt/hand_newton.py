@@ -81,7 +81,7 @@ import weakref
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded, get_lapack_funcs
+from scipy.linalg import LinAlgError, cholesky_banded, get_lapack_funcs
 
 from planner._native import (
     cache_dir,
@@ -143,6 +143,17 @@ _DIVERGED = 1e-9
 #: LAPACK's LU factorization and solve (:class:`_Kkt`), as ``scipy.linalg.lu_factor`` and
 #: ``lu_solve`` call them.
 _GETRF, _GETRS = get_lapack_funcs(("getrf", "getrs"), (np.zeros(1),))
+#: LAPACK's banded Cholesky solve, as ``scipy.linalg.cho_solve_banded`` calls it (:func:`_solve`).
+(_PBTRS,) = get_lapack_funcs(("pbtrs",), (np.zeros(1),))
+
+
+def _solve(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return H⁻¹b (b (P n,) or (P n, r)) from H's lower banded Cholesky factor (:func:`_factor`).
+
+    LAPACK ``pbtrs`` as ``cho_solve_banded(..., check_finite=False)`` calls it, without its
+    wrappers' checks (~10 µs a call, ~10–20 calls a step).
+    """
+    return _PBTRS(factor, b, lower=1)[0]
 
 
 def _b_matrix(h: float) -> np.ndarray:
@@ -814,8 +825,11 @@ class _Problem:
             bounds = self.bounds
             assert bounds is not None  # active is empty without bounds
             g[self.size :] = bounds.residuals(bounds.values(C))
-            for row, (p, j, _) in enumerate(active, start=self.size):
-                A[row] = bounds.jacobian(p, j, n)[0][0]
+            points, joints, _ = np.array(
+                active
+            ).T  # each row: the point's coefficients on its joint's columns
+            rows = self.size + np.arange(len(active))[:, None]
+            A[rows, joints[:, None] + n * np.arange(sp.P)] = bounds.coefficient_matrix[points]
         return g, A
 
     def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1228,7 +1242,7 @@ def _hand_path_start(pb: _Problem, C: np.ndarray, s: np.ndarray) -> np.ndarray |
             if float(np.max(np.abs(g), initial=0.0)) <= _PROJECTED:
                 return start
             A = np.vstack([r.A for r in rows])
-            X = cho_solve_banded((metric, True), A.T, check_finite=False)
+            X = _solve(metric, A.T)
             c = sp.variables(start) - (X @ np.linalg.solve(A @ X, g)).reshape(sp.P, pb.n)
             start = sp.control_points(c, pb.q0, pb.q_end)
     except (LinAlgError, np.linalg.LinAlgError):
@@ -1372,7 +1386,7 @@ def _qp_step(
     zero_s = np.zeros(m_s)
     work = _WorkingSet(pb, factor, A_via, A_s, H_time)
     V = bounds.values(C)  # the points at C, fixed within the QP (as H⁻¹∇f)
-    y_grad = cho_solve_banded((factor, True), grad, check_finite=False)
+    y_grad = _solve(factor, grad)
     unheld = bounds.unheld()  # kept with the working set
 
     def minimizer() -> tuple:
@@ -1503,7 +1517,7 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
                     g_try, A_try = pb.stacked_rows(C_try, s_try)
                     new = g_try.size - X.shape[1]  # the bounds just added: one row each, last
                     added = A_try[g_try.size - new :]
-                    X = np.hstack([X, cho_solve_banded((kkt.factor, True), added.T, check_finite=False)])
+                    X = np.hstack([X, _solve(kkt.factor, added.T)])
                     carried = g_try.size - m - len(working)
                     first, since = np.inf, 0
                 else:
@@ -1542,7 +1556,7 @@ class _Kkt:
         self.factor, self.A, self.H_cs = factor, A, H_cs
         self.m_s = A_s.shape[1]
         if solved is None:
-            both = cho_solve_banded((factor, True), np.column_stack([A.T, H_cs]), check_finite=False)
+            both = _solve(factor, np.column_stack([A.T, H_cs]))
             solved = both[:, : A.shape[0]], both[:, A.shape[0] :]
         self.X, self.Xs = solved
         K = _schur(A, A_s, H_cs, H_ss, *solved) if schur is None else schur
@@ -1557,7 +1571,7 @@ class _Kkt:
     def step(self, r_c, r_s, r_g, *, y=None):
         """Return (d_c, d_s, λ) for the right-hand sides (r_c, r_s, r_g); ``y``: H⁻¹r_c if known."""
         if y is None:
-            y = cho_solve_banded((self.factor, True), r_c, check_finite=False)
+            y = _solve(self.factor, r_c)
         rhs = -r_g + self.A @ y
         if self.m_s:
             rhs = np.concatenate([-r_s + self.H_cs.T @ y, rhs])
@@ -1596,7 +1610,7 @@ class _WorkingSet:
         self.A, self.XT = np.empty((size, width)), np.empty((size, width))
         held = [(p, j) for p, j, _ in bounds.active]
         columns = [A_via.T, self.H_cs, *(bounds.jacobian(p, j, n)[0][0] for p, j in held)]
-        solved = cho_solve_banded((factor, True), np.column_stack(columns), check_finite=False)
+        solved = _solve(factor, np.column_stack(columns))
         self.Xs = solved[:, self.m_via : self.m_via + self.m_s]
         self._solved = {key: solved[:, self.m_via + self.m_s + i] for i, key in enumerate(held)}
         self.m = self.m_via + len(held)
@@ -1610,7 +1624,7 @@ class _WorkingSet:
         """Return H⁻¹ of bound (p, j)'s row (kept)."""
         if (p, j) not in self._solved:
             row = self.bounds.jacobian(p, j, self.n)[0][0]
-            self._solved[p, j] = cho_solve_banded((self.factor, True), row, check_finite=False)
+            self._solved[p, j] = _solve(self.factor, row)
         return self._solved[p, j]
 
     def add(self, p: int, j: int) -> None:
