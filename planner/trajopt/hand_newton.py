@@ -670,7 +670,7 @@ class _Bounds:
         candidates = np.where(self.unheld(), excess, -np.inf)
         added = False
         while True:
-            p, j = (int(i) for i in np.unravel_index(int(np.argmax(candidates)), candidates.shape))
+            p, j = divmod(int(np.argmax(candidates)), candidates.shape[1])
             if candidates[p, j] <= _BEYOND:
                 return added
             candidates[p, j] = -np.inf
@@ -730,6 +730,9 @@ class _Problem:
         self._position_values = np.array([self.rows[r][1] for r in self.position_rows]).reshape(-1, 3)
         self._joint_values = np.array([self.rows[r][1] for r in self._joint_rows]).reshape(-1, n)
         self._scatters: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # _scatter() by intervals
+        self._bases: dict[
+            bytes, tuple[np.ndarray, np.ndarray, np.ndarray]
+        ] = {}  # _points()'s intervals and bases, by s
         self.eye = np.eye(n)
         self.functions = functions
         self._control_point_fk: _Buffered | None = None
@@ -863,16 +866,19 @@ class _Problem:
         """Return (ks (G,), bs (G, 4), windows (G, 4, n), Q (G, n)) of the row groups at C, s.
 
         Per group its interval k, the basis b of its derivative order at its time, the
-        window C[k : k + 4] and q^(order)(s) = b · window (one product for all groups).
+        window C[k : k + 4] and q^(order)(s) = b · window (one product for all groups). The
+        intervals and bases are kept by s (the same at given times).
         """
-        sp = self.spline
-        ks, bs = [], []
-        for (_, _, i), order in zip(self.rows, self.orders, strict=True):
-            k, b = sp.basis(1.0 if i is None else float(s[i]), order)
-            ks.append(k)
-            bs.append(b)
-        k_all, b_all = np.array(ks), np.array(bs)
-        windows = C[k_all[:, None] + np.arange(4)]
+        key = s.tobytes()
+        if key not in self._bases:
+            ks, bs = [], []
+            for (_, _, i), order in zip(self.rows, self.orders, strict=True):
+                k, b = self.spline.basis(1.0 if i is None else float(s[i]), order)
+                ks.append(k)
+                bs.append(b)
+            self._bases[key] = np.array(ks), np.array(bs), np.array(ks)[:, None] + np.arange(4)
+        k_all, b_all, window_rows = self._bases[key]
+        windows = C[window_rows]
         return k_all, b_all, windows, np.einsum("ga,gaj->gj", b_all, windows)
 
     def _row_groups(self, C: np.ndarray, s: np.ndarray, lam=None) -> list[tuple]:
