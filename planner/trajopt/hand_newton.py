@@ -1550,7 +1550,7 @@ class _Kkt:
     Solves  H d_c + H_cs d_s + Aᵀλ = −r_c,  H_sc d_c + H_ss d_s + A_sᵀλ = −r_s,
     A d_c + A_s d_s = −r_g  by eliminating d_c = −H⁻¹(r_c + H_cs d_s + Aᵀλ): the rest is a
     small dense system K in (d_s, λ), LU-factored once (LAPACK ``getrf``, as
-    ``scipy.linalg.lu_factor``, without its wrappers' checks: ~40 µs a system less, 300–700
+    ``scipy.linalg.lu_factor``, without its wrappers' checks and warnings context; 30–330
     systems a run in the benchmark's hand-position cases), equilibrated (D K D, D = diag of
     1 / √(the rows' largest |K|): the free times' block is ~10¹³ times the rows' in the
     benchmark's free-time case); a pivot of D K D below 10⁻¹⁴ of the largest counts as
@@ -1602,8 +1602,9 @@ class _WorkingSet:
     (free times first, :func:`_schur`). A bound joining (row a, x = H⁻¹a; its A_s row 0)
     borders K with one row and column, k = (−H_csᵀx, −A x) with −aᵀx on the diagonal; one
     leaving takes its row and column out. Before, A, X and K = −A X were assembled again at
-    every change (~0.3 ms each on the benchmark's hand-position cases, 300–700 changes a run):
-    now the products with one row. H⁻¹ of each bound's row is kept by (point, joint).
+    every change (30–290 changes a run in the benchmark's hand-position cases): now the
+    products with one row (the QPs of given seed 4's 40 steps: 100 → 74 ms CPU, with the
+    direct LAPACK calls of :class:`_Kkt`). H⁻¹ of each bound's row is kept by (point, joint).
     """
 
     def __init__(self, pb: _Problem, factor, A_via: np.ndarray, A_s: np.ndarray, H_time):
