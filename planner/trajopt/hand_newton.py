@@ -667,6 +667,8 @@ class _Bounds:
         """
         V = self.values(C)
         excess = np.maximum(V - self.hi, self.lo - V)
+        if float(np.max(excess)) <= _BEYOND:  # no point beyond (held or not): nothing to add
+            return False
         candidates = np.where(self.unheld(), excess, -np.inf)
         added = False
         while True:
