@@ -868,8 +868,10 @@ class _Problem:
         """Return (ks (G,), bs (G, 4), windows (G, 4, n), Q (G, n)) of the row groups at C, s.
 
         Per group its interval k, the basis b of its derivative order at its time, the
-        window C[k : k + 4] and q^(order)(s) = b · window (one product for all groups). The
-        intervals and bases are kept by s (the same at given times).
+        window C[k : k + 4] and q^(order)(s) = b · window (one batched product for all groups:
+        the same values to the bit as each group's b @ window; an einsum's rounding differed,
+        and moved given seed 4 of the benchmark to another optimum). The intervals and bases
+        are kept by s (the same at given times).
         """
         key = s.tobytes()
         if key not in self._bases:
@@ -881,7 +883,7 @@ class _Problem:
             self._bases[key] = np.array(ks), np.array(bs), np.array(ks)[:, None] + np.arange(4)
         k_all, b_all, window_rows = self._bases[key]
         windows = C[window_rows]
-        return k_all, b_all, windows, np.einsum("ga,gaj->gj", b_all, windows)
+        return k_all, b_all, windows, (b_all[:, None, :] @ windows)[:, 0]
 
     def _row_groups(self, C: np.ndarray, s: np.ndarray, lam=None) -> list[tuple]:
         """Return per row group (k, b, window, g, D, H): its values and derivatives in q at C, s.
