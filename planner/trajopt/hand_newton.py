@@ -77,12 +77,11 @@ import json
 import os
 import re
 import time
-import warnings
 import weakref
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import LinAlgError, LinAlgWarning, cho_solve_banded, cholesky_banded, lu_factor, lu_solve
+from scipy.linalg import LinAlgError, cholesky_banded, get_lapack_funcs
 
 from planner._native import (
     cache_dir,
@@ -141,6 +140,20 @@ _PROJECTED = 1e-12
 #: after 5 more), one rose first (0.03 → 0.05, then 2e-16 after 4 more).
 _STALLED = 4
 _DIVERGED = 1e-9
+#: LAPACK's LU factorization and solve (:class:`_Kkt`), as ``scipy.linalg.lu_factor`` and
+#: ``lu_solve`` call them.
+_GETRF, _GETRS = get_lapack_funcs(("getrf", "getrs"), (np.zeros(1),))
+#: LAPACK's banded Cholesky solve, as ``scipy.linalg.cho_solve_banded`` calls it (:func:`_solve`).
+(_PBTRS,) = get_lapack_funcs(("pbtrs",), (np.zeros(1),))
+
+
+def _solve(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return H⁻¹b (b (P n,) or (P n, r)) from H's lower banded Cholesky factor (:func:`_factor`).
+
+    LAPACK ``pbtrs`` as ``cho_solve_banded(..., check_finite=False)`` calls it, without its
+    wrappers' checks (~10 µs a call, ~10–20 calls a step).
+    """
+    return _PBTRS(factor, b, lower=1)[0]
 
 
 def _b_matrix(h: float) -> np.ndarray:
@@ -326,19 +339,20 @@ def _residual_jacobian(arm):
 
 
 def _library_key(arm, label: str) -> str:
-    """Return the cache key of an arm's compiled functions ``label`` ("interval" or "residual").
+    """Return the cache key of an arm's compiled functions ``label`` ("interval", "residual" or "point").
 
-    From the arm, CasADi's version, the sources that build them and their compiler flags
-    (the residual Jacobian's: also this module, which writes it).
+    From the label, the arm, CasADi's version, the sources that build them and their compiler
+    flags (the residual Jacobian's and the hand point's: also this module, which writes them).
     """
     import casadi as ca
 
     from planner.trajopt import nlp
 
     sources = (
-        nlp._SOURCES[:1] + nlp._SOURCES[2:] + ((os.path.abspath(__file__),) if label == "residual" else ())
+        nlp._SOURCES[:1] + nlp._SOURCES[2:] + ((os.path.abspath(__file__),) if label != "interval" else ())
     )
     record = {
+        "label": label,  # the residual and point libraries have the same sources
         "arm": nlp._arm_record(arm)[:4],
         "casadi": ca.__version__,  # type: ignore[attr-defined]  # casadi.pyi omits __version__
         "sources": [file_digest(path) for path in sources],
@@ -419,10 +433,34 @@ def _residual_library(arm):
     return None if library is None else ca.external("residual_jacobian", library)
 
 
+def _point_library(arm):
+    """Return :func:`_hand_point`'s two Functions compiled (CasADi externals), or None.
+
+    The same values to the bit as CasADi's virtual machine, faster: mapped over the 6 hand
+    rows of the benchmark's cases (ARMAR), the hand positions and Jacobians in ~3 µs a call
+    against ~8 µs, with the curvature ~6 against ~35 (the line search's projections call
+    the first ~1000 times a run).
+    """
+    import casadi as ca
+
+    from planner.trajopt import nlp
+
+    def build():
+        tag = re.sub(r"[^A-Za-z0-9]+", "_", f"hand_point_{arm.name}_{arm.n}")
+        compiled = nlp._compiled(list(_hand_point(arm)), tag)
+        return None if compiled is None else compiled[1]
+
+    library = _recorded_library(arm, "point", build)
+    if library is None:
+        return None
+    return ca.external("hand_point", library), ca.external("hand_point_jacobian", library)
+
+
 def _functions(arm, N: int) -> dict | None:
     """Return the arm's Functions for N intervals, or None (no compiled derivatives).
 
-    {"point", "point_jacobian": :func:`_hand_point`, "maps": the interval cost, its
+    {"point", "point_jacobian": :func:`_hand_point` (compiled, :func:`_point_library`; else
+    CasADi's virtual machine), "maps": the interval cost, its
     gradient and Hessian mapped over N intervals, "residual_jacobian": :func:`_residual_jacobian`
     mapped over them (compiled, :func:`_residual_library`; else CasADi's virtual machine)}.
     """
@@ -430,7 +468,7 @@ def _functions(arm, N: int) -> dict | None:
 
     per_arm = _FUNCTIONS.setdefault(arm, {})
     if "hand_point" not in per_arm:
-        per_arm["hand_point"] = _hand_point(arm)
+        per_arm["hand_point"] = _point_library(arm) or _hand_point(arm)
         per_arm["library"] = _interval_library(arm)
     if per_arm["library"] is None:
         return None
@@ -540,6 +578,7 @@ class _Bounds:
             self.points[np.arange(self.k.size), self.k + a] = self.coef[:, a]
         # rows()'s Jacobians, by (point, joint)
         self._jacobians: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._determined: dict[tuple[frozenset, int], bool] = {}  # determined()'s answers, by points
 
     def values(self, C: np.ndarray) -> np.ndarray:
         """Return the Bézier points (3N + 1, n) of control points C (N + 3, n) (linear in C)."""
@@ -592,11 +631,20 @@ class _Bounds:
         exact to rounding and any other point is ≥ ~0.1 away). Asked only of a point about to
         join the set (:func:`_qp_step`, :meth:`activate_beyond`): a step's QP changes the set
         by one bound at a time, and a mask of every determined point, rebuilt at each change,
-        took 76 of 534 ms CPU on the benchmark's given-time seed 4 (785 rebuilds).
+        took 76 of 534 ms CPU on the benchmark's given-time seed 4 (785 rebuilds). The answers
+        are kept by (held points, p) (the coefficients are the same for every joint): the
+        steps of a run ask the same ones again (~30 µs each, the SVD).
         """
         held = [pp for pp, jj, _ in self.active if jj == j]
         if not held:
             return False
+        key = (frozenset(held), p)  # the same coefficients for every joint: the answer by points
+        if key not in self._determined:
+            self._determined[key] = self._spanned(held, p)
+        return self._determined[key]
+
+    def _spanned(self, held: list[int], p: int) -> bool:
+        """Tell whether point p's coefficients combine the ``held`` points' (:meth:`determined`)."""
         rows = self.coefficient_matrix[held]
         support = np.any(rows != 0.0, axis=0)
         c = self.coefficient_matrix[p]
@@ -619,10 +667,12 @@ class _Bounds:
         """
         V = self.values(C)
         excess = np.maximum(V - self.hi, self.lo - V)
+        if float(np.max(excess)) <= _BEYOND:  # no point beyond (held or not): nothing to add
+            return False
         candidates = np.where(self.unheld(), excess, -np.inf)
         added = False
         while True:
-            p, j = (int(i) for i in np.unravel_index(int(np.argmax(candidates)), candidates.shape))
+            p, j = divmod(int(np.argmax(candidates)), candidates.shape[1])
             if candidates[p, j] <= _BEYOND:
                 return added
             candidates[p, j] = -np.inf
@@ -671,6 +721,20 @@ class _Problem:
         self.orders = [self.order(kind) for kind, _, _ in self.rows]
         self.offsets = np.cumsum([0] + [3 if kind == "position" else n for kind, _, _ in self.rows])
         self.position_rows = [r for r, (kind, _, _) in enumerate(self.rows) if kind == "position"]
+        # stacked_rows' layout: the position groups' and the joint groups' rows in g, and their values
+        self._joint_rows = [r for r, (kind, _, _) in enumerate(self.rows) if kind != "position"]
+        self._position_index = np.array(
+            [self.offsets[r] + i for r in self.position_rows for i in range(3)], dtype=int
+        )
+        self._joint_index = np.array(
+            [self.offsets[r] + i for r in self._joint_rows for i in range(n)], dtype=int
+        )
+        self._position_values = np.array([self.rows[r][1] for r in self.position_rows]).reshape(-1, 3)
+        self._joint_values = np.array([self.rows[r][1] for r in self._joint_rows]).reshape(-1, n)
+        self._scatters: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # _scatter() by intervals
+        self._bases: dict[
+            bytes, tuple[np.ndarray, np.ndarray, np.ndarray]
+        ] = {}  # _points()'s intervals and bases, by s
         self.eye = np.eye(n)
         self.functions = functions
         self._control_point_fk: _Buffered | None = None
@@ -738,24 +802,88 @@ class _Problem:
         """Return the rows' values g (m + active bounds,) and Jacobian (·, P n) in c, stacked.
 
         The values and Jacobian of :meth:`evaluate_rows` (``jacobian=True``), from the same
-        :meth:`_row_groups`, written into one array: the line search's projections
-        (:func:`_line_search`), without the per-group records.
+        :meth:`_points` and FK, written into one array: the line search's projections
+        (:func:`_line_search`), without the per-group records. The Jacobian's entries
+        D_ri b_a of every group in one scatter (:meth:`_scatter`, summed where a fixed end
+        repeats a variable block, in the order :meth:`Spline.gather` adds them): 55 µs a call
+        against 86 µs group by group (interleaved, seed 4 given, 6 hand rows and 5 active bounds).
         """
         sp, n = self.spline, self.n
         active = [] if self.bounds is None else self.bounds.active
-        A = np.zeros((self.size + len(active), sp.P * n))
-        g = np.empty(A.shape[0])
-        for r, (k, b, _, value, D, _) in enumerate(self._row_groups(C, s)):
-            lo, hi = self.offsets[r], self.offsets[r + 1]
-            g[lo:hi] = value
-            sp.gather(D[:, None, :] * b[None, :, None], k, out=A[lo:hi])
+        ks, bs, _, Q = self._points(C, s)
+        g = np.empty(self.size + len(active))
+        values = []  # the Jacobian's entries, in the scatter's order
+        if self.position_rows:
+            P_all, J_all = self.point_jacobian(Q[self.position_rows].T)
+            g[self._position_index] = (P_all.reshape(-1, 3) - self._position_values).ravel()
+            J = J_all.reshape(-1, n, 3).transpose(0, 2, 1)  # (M, 3, n)
+            values.append((J[:, :, None, :] * bs[self.position_rows][:, None, :, None]).ravel())
+        if self._joint_rows:
+            g[self._joint_index] = (Q[self._joint_rows] - self._joint_values).ravel()
+            values.append(np.repeat(bs[self._joint_rows][:, None, :], n, axis=1).ravel())
+        index, used = self._scatter(ks)
+        A = np.zeros((g.size, sp.P * n))
+        A[: self.size] = np.bincount(
+            index, weights=np.concatenate(values)[used], minlength=self.size * sp.P * n
+        ).reshape(self.size, sp.P * n)
         if active:
             bounds = self.bounds
             assert bounds is not None  # active is empty without bounds
             g[self.size :] = bounds.residuals(bounds.values(C))
-            for row, (p, j, _) in enumerate(active, start=self.size):
-                A[row] = bounds.jacobian(p, j, n)[0][0]
+            points, joints, _ = np.array(
+                active
+            ).T  # each row: the point's coefficients on its joint's columns
+            rows = self.size + np.arange(len(active))[:, None]
+            A[rows, joints[:, None] + n * np.arange(sp.P)] = bounds.coefficient_matrix[points]
         return g, A
+
+    def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return (flat indices into the rows' Jacobian (m, P n), mask of the entries on variables) at ks.
+
+        The entries in :meth:`stacked_rows`' order: the position groups' (group, row, a, joint),
+        then the joint groups' (group, joint, a) (their D = I: the diagonal alone). Kept by ks.
+        """
+        key = ks.tobytes()
+        if key not in self._scatters:
+            n, width = self.n, self.spline.P * self.n
+            slots = self.spline.slots[ks]  # (G, 4)
+            parts = []
+            if self.position_rows:
+                rows = self.offsets[self.position_rows][:, None, None, None] + np.arange(3)[:, None, None]
+                blocks = slots[self.position_rows][:, None, :, None]
+                index = rows * width + blocks * n + np.arange(n)  # (M, 3, 4, n)
+                parts.append((index, np.broadcast_to(blocks >= 0, index.shape)))
+            if self._joint_rows:
+                joint = np.arange(n)[:, None]
+                rows = self.offsets[self._joint_rows][:, None, None] + joint
+                blocks = slots[self._joint_rows][:, None, :]
+                index = rows * width + blocks * n + joint  # (groups, n, 4)
+                parts.append((index, np.broadcast_to(blocks >= 0, index.shape)))
+            index = np.concatenate([i.ravel() for i, _ in parts])
+            used = np.concatenate([u.ravel() for _, u in parts])
+            self._scatters[key] = index[used], used
+        return self._scatters[key]
+
+    def _points(self, C: np.ndarray, s: np.ndarray) -> tuple:
+        """Return (ks (G,), bs (G, 4), windows (G, 4, n), Q (G, n)) of the row groups at C, s.
+
+        Per group its interval k, the basis b of its derivative order at its time, the
+        window C[k : k + 4] and q^(order)(s) = b · window (one batched product for all groups:
+        the same values to the bit as each group's b @ window; an einsum's rounding differed,
+        and moved given seed 4 of the benchmark to another optimum). The intervals and bases
+        are kept by s (the same at given times).
+        """
+        key = s.tobytes()
+        if key not in self._bases:
+            ks, bs = [], []
+            for (_, _, i), order in zip(self.rows, self.orders, strict=True):
+                k, b = self.spline.basis(1.0 if i is None else float(s[i]), order)
+                ks.append(k)
+                bs.append(b)
+            self._bases[key] = np.array(ks), np.array(bs), np.array(ks)[:, None] + np.arange(4)
+        k_all, b_all, window_rows = self._bases[key]
+        windows = C[window_rows]
+        return k_all, b_all, windows, (b_all[:, None, :] @ windows)[:, 0]
 
     def _row_groups(self, C: np.ndarray, s: np.ndarray, lam=None) -> list[tuple]:
         """Return per row group (k, b, window, g, D, H): its values and derivatives in q at C, s.
@@ -765,21 +893,18 @@ class _Problem:
         hand position weighted by its multipliers (position rows; else None). The hand
         positions of every position row in one call of the mapped FK functions.
         """
-        sp, n = self.spline, self.n
-        points = []  # per row group: (k, b, window, q)
-        for (_, _, i), order in zip(self.rows, self.orders, strict=True):
-            k, b = sp.basis(1.0 if i is None else float(s[i]), order)
-            points.append((k, b, C[k : k + 4], b @ C[k : k + 4]))
-        hand = [points[r][3] for r in self.position_rows]
+        n = self.n
+        ks, bs, windows, Q = self._points(C, s)
+        hand = Q[self.position_rows].T
         P_all, J_all, H_all = np.zeros(0), np.zeros(0), None
-        if hand and lam is not None:
+        if self.position_rows and lam is not None:
             ell = np.column_stack([lam[self.offsets[r] : self.offsets[r] + 3] for r in self.position_rows])
-            P_all, J_all, H_all = self.point(np.column_stack(hand), ell)
-        elif hand:
-            P_all, J_all = self.point_jacobian(np.column_stack(hand))
+            P_all, J_all, H_all = self.point(hand, ell)
+        elif self.position_rows:
+            P_all, J_all = self.point_jacobian(hand)
         out = []
         m = 0  # the position rows' index among them
-        for (kind, value, _), (k, b, window, q) in zip(self.rows, points, strict=True):
+        for r, (kind, value, _) in enumerate(self.rows):
             Hp = None
             if kind == "position":
                 g = P_all[3 * m : 3 * m + 3] - value
@@ -788,8 +913,8 @@ class _Problem:
                     Hp = H_all[n * n * m : n * n * (m + 1)].reshape(n, n)
                 m += 1
             else:
-                g, D = q - value, self.eye
-            out.append((k, b, window, g, D, Hp))
+                g, D = Q[r] - value, self.eye
+            out.append((int(ks[r]), bs[r], windows[r], g, D, Hp))
         return out
 
     def evaluate_rows(self, C, s, *, jacobian: bool = False, lam=None, blocks=None, free=None):
@@ -1127,7 +1252,7 @@ def _hand_path_start(pb: _Problem, C: np.ndarray, s: np.ndarray) -> np.ndarray |
             if float(np.max(np.abs(g), initial=0.0)) <= _PROJECTED:
                 return start
             A = np.vstack([r.A for r in rows])
-            X = cho_solve_banded((metric, True), A.T, check_finite=False)
+            X = _solve(metric, A.T)
             c = sp.variables(start) - (X @ np.linalg.solve(A @ X, g)).reshape(sp.P, pb.n)
             start = sp.control_points(c, pb.q0, pb.q_end)
     except (LinAlgError, np.linalg.LinAlgError):
@@ -1269,45 +1394,30 @@ def _qp_step(
         kkt = _Kkt(factor, A_via, A_s, H_cs, H_ss)
         return (*kkt.step(grad, np.zeros(m_s), g_via), kkt)
     zero_s = np.zeros(m_s)
-    # H⁻¹ of the via rows and the time blocks, and of each bound's row (by (point, joint)):
-    # the working set changes by one bound at a time, the factor not at all
-    solved = cho_solve_banded((factor, True), np.column_stack([A_via.T, H_cs]), check_finite=False)
-    X_via, X_s = solved[:, :m_via], solved[:, m_via:]
-    X_bound: dict[tuple[int, int], np.ndarray] = {}
+    work = _WorkingSet(pb, factor, A_via, A_s, H_time)
     V = bounds.values(C)  # the points at C, fixed within the QP (as H⁻¹∇f)
-    y_grad = cho_solve_banded((factor, True), grad, check_finite=False)
-
-    def system() -> _Kkt:
-        """Return the KKT system of the via rows and the working bounds."""
-        missing = [(p, j) for p, j, _ in bounds.active if (p, j) not in X_bound]
-        if missing:
-            rows = np.vstack([bounds.jacobian(p, j, n)[0] for p, j in missing])
-            for key, x in zip(
-                missing, cho_solve_banded((factor, True), rows.T, check_finite=False).T, strict=True
-            ):
-                X_bound[key] = x
-        A = np.vstack([A_via, *(bounds.jacobian(p, j, n)[0] for p, j, _ in bounds.active)])
-        A_all_s = np.vstack([A_s, np.zeros((len(bounds.active), m_s))])
-        X = np.column_stack([X_via, *(X_bound[p, j] for p, j, _ in bounds.active)])
-        return _Kkt(factor, A, A_all_s, H_cs, H_ss, solved=(X, X_s))
+    y_grad = _solve(factor, grad)
+    unheld = bounds.unheld()  # kept with the working set
 
     def minimizer() -> tuple:
         """Return the working set's equality QP solved: (KKT system, d_c, d_s, λ)."""
-        kkt = system()
-        return (kkt, *kkt.step(grad, zero_s, np.r_[g_via, bounds.residuals(V)], y=y_grad))
+        kkt = work.system()
+        return (kkt, *kkt.step(grad, zero_s, np.concatenate([g_via, bounds.residuals(V)]), y=y_grad))
 
     kkt, d_c, d_s, lam = minimizer()
     if _wrong_sign(pb, lam, grad) is not None:  # not a dual feasible start: the via rows alone
+        for p, j, _ in bounds.active:
+            unheld[p, j] = True
         bounds.active = []
+        work.clear()
         kkt, d_c, d_s, lam = minimizer()
     entering: tuple[int, int, int] | None = None  # the bound entering
     for _ in range(_QP_ITER):
-        D = spline.control_points(d_c.reshape(spline.P, n), np.zeros(n), np.zeros(n))
-        W = V + bounds.values(D)
+        W = V + bounds.coefficient_matrix @ d_c.reshape(spline.P, n)  # the points at C + d
         if entering is None:  # the most violated bound (not one the working set determines)
-            excess = np.where(bounds.unheld(), np.maximum(W - bounds.hi, bounds.lo - W), -np.inf)
+            excess = np.where(unheld, np.maximum(W - bounds.hi, bounds.lo - W), -np.inf)
             while True:
-                p, j = (int(i) for i in np.unravel_index(int(np.argmax(excess)), excess.shape))
+                p, j = divmod(int(np.argmax(excess)), n)
                 if excess[p, j] <= _BEYOND:
                     return d_c, d_s, lam, kkt
                 if not bounds.determined(p, j):
@@ -1317,11 +1427,8 @@ def _qp_step(
         p, j, side = entering
         violation = side * (W[p, j] - (bounds.hi[p, j] if side > 0 else bounds.lo[p, j]))
         row = side * bounds.jacobian(p, j, n)[0][0]
-        if (p, j) not in X_bound:
-            X_bound[p, j] = cho_solve_banded(
-                (factor, True), bounds.jacobian(p, j, n)[0][0], check_finite=False
-            )
-        z_c, z_s, r = kkt.step(row, zero_s, np.zeros(lam.size), y=side * X_bound[p, j])
+        x = side * work.solved(p, j)
+        z_c, z_s, r = kkt.step(row, zero_s, np.zeros(lam.size), y=x)
         slope = float(row @ z_c)  # < 0: the entering bound's violation falls along z
         # the working bounds' multipliers (side × λ ≥ 0) along t: the first to reach 0 leaves
         signs = np.array([sd for _, _, sd in bounds.active])
@@ -1331,19 +1438,23 @@ def _qp_step(
         leaving = int(np.argmin(ratios)) if ratios.size else -1
         t_dual = float(ratios[leaving]) if ratios.size else np.inf
         # a bound dependent on the working set does not move along z: no primal step
-        t_primal = violation / -slope if slope < -1e-12 * float(row @ (side * X_bound[p, j])) else np.inf
+        t_primal = violation / -slope if slope < -1e-12 * float(row @ x) else np.inf
         t = min(t_dual, t_primal)
         if not np.isfinite(t):  # no multiplier restores the bound: the rows and bounds conflict
             return None
         d_c, d_s, lam = d_c + t * z_c, d_s + t * z_s, lam + t * r
         if t_primal <= t_dual:  # the bound holds: it joins the set
             bounds.active.append(entering)
+            unheld[p, j] = False
+            work.add(p, j)
             entering = None
             kkt, d_c, d_s, lam = minimizer()
         else:  # a working bound's multiplier reached 0: it leaves; the same bound goes on entering
-            del bounds.active[leaving]
+            gone = bounds.active.pop(leaving)
+            unheld[gone[0], gone[1]] = True
+            work.remove(leaving)
             lam = np.delete(lam, m_via + leaving)
-            kkt = system()
+            kkt = work.system()
     return None
 
 
@@ -1405,7 +1516,9 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
             g_try, A_try = pb.stacked_rows(C_try, s_try)
             carried = g_try.size - m - (0 if working is None else len(working))  # rows of bounds held here
-            off = float(np.max(np.abs(np.r_[g_try[:m], g_try[g_try.size - carried :]]), initial=0.0))
+            off = float(
+                np.max(np.abs(np.concatenate([g_try[:m], g_try[g_try.size - carried :]])), initial=0.0)
+            )
             if since == _STALLED and off > max(first / 2, _DIVERGED):  # not converging: a shorter step
                 break
             first, since = min(first, off), since + 1
@@ -1414,7 +1527,7 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
                     g_try, A_try = pb.stacked_rows(C_try, s_try)
                     new = g_try.size - X.shape[1]  # the bounds just added: one row each, last
                     added = A_try[g_try.size - new :]
-                    X = np.hstack([X, cho_solve_banded((kkt.factor, True), added.T, check_finite=False)])
+                    X = np.hstack([X, _solve(kkt.factor, added.T)])
                     carried = g_try.size - m - len(working)
                     first, since = np.inf, 0
                 else:
@@ -1422,9 +1535,9 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
                     if merit <= merit_0 + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
                         return C_try, s_try, alpha
                     break
-            target = np.r_[
-                g_try[:m], g_try[m : m + held] - (1.0 - alpha) * r_b, g_try[g_try.size - carried :]
-            ]
+            target = np.concatenate(
+                [g_try[:m], g_try[m : m + held] - (1.0 - alpha) * r_b, g_try[g_try.size - carried :]]
+            )
             try:
                 c_try = c_try - (X @ np.linalg.solve(A_try @ X, target)).reshape(P, n)
             except np.linalg.LinAlgError:  # dependent rows at the trial point: a shorter step
@@ -1440,48 +1553,126 @@ class _Kkt:
 
     Solves  H d_c + H_cs d_s + Aᵀλ = −r_c,  H_sc d_c + H_ss d_s + A_sᵀλ = −r_s,
     A d_c + A_s d_s = −r_g  by eliminating d_c = −H⁻¹(r_c + H_cs d_s + Aᵀλ): the rest is a
-    small dense system K in (d_s, λ), LU-factored once, equilibrated (D K D, D = diag of
+    small dense system K in (d_s, λ), LU-factored once (LAPACK ``getrf``, as
+    ``scipy.linalg.lu_factor``, without its wrappers' checks and warnings context; 30–330
+    systems a run in the benchmark's hand-position cases), equilibrated (D K D, D = diag of
     1 / √(the rows' largest |K|): the free times' block is ~10¹³ times the rows' in the
     benchmark's free-time case); a pivot of D K D below 10⁻¹⁴ of the largest counts as
     dependent rows.
     """
 
-    def __init__(self, factor, A, A_s, H_cs, H_ss, *, solved=None):
-        """``solved``: (H⁻¹Aᵀ, H⁻¹H_cs) where the caller has them, else solved here."""
+    def __init__(self, factor, A, A_s, H_cs, H_ss, *, solved=None, schur=None):
+        """``solved``: (H⁻¹Aᵀ, H⁻¹H_cs) and ``schur``: K where the caller has them, else computed here."""
         self.factor, self.A, self.H_cs = factor, A, H_cs
         self.m_s = A_s.shape[1]
         if solved is None:
-            both = cho_solve_banded((factor, True), np.column_stack([A.T, H_cs]), check_finite=False)
+            both = _solve(factor, np.column_stack([A.T, H_cs]))
             solved = both[:, : A.shape[0]], both[:, A.shape[0] :]
         self.X, self.Xs = solved
-        if self.m_s:
-            K12 = A_s.T - H_cs.T @ self.X
-            K = np.block([[H_ss - H_cs.T @ self.Xs, K12], [K12.T, -A @ self.X]])
-        else:
-            K = -A @ self.X
-        with warnings.catch_warnings():  # an exact zero pivot: raised below
-            warnings.simplefilter("ignore", LinAlgWarning)
-            self.scale = 1.0 / np.sqrt(np.maximum(np.max(np.abs(K), axis=1, initial=0.0), 1e-300))
-            self.lu = lu_factor(self.scale[:, None] * K * self.scale, check_finite=False)
-        pivots = np.abs(np.diag(self.lu[0]))
+        K = _schur(A, A_s, H_cs, H_ss, *solved) if schur is None else schur
+        self.scale = 1.0 / np.sqrt(np.maximum(np.max(np.abs(K), axis=1, initial=0.0), 1e-300))
+        lu, piv, _ = _GETRF(self.scale[:, None] * K * self.scale)  # info > 0: an exact zero pivot, below
+        self.lu = lu, piv
+        pivots = np.abs(np.diag(lu))
         tiny = np.min(pivots, initial=1.0) <= 1e-14 * np.max(pivots, initial=1.0)
-        if not np.all(np.isfinite(self.lu[0])) or tiny:
+        if not np.all(np.isfinite(lu)) or tiny:
             raise LinAlgError("the rows are linearly dependent")
 
     def step(self, r_c, r_s, r_g, *, y=None):
         """Return (d_c, d_s, λ) for the right-hand sides (r_c, r_s, r_g); ``y``: H⁻¹r_c if known."""
         if y is None:
-            y = cho_solve_banded((self.factor, True), r_c, check_finite=False)
-        top = -r_s + self.H_cs.T @ y if self.m_s else np.zeros(0)
-        sol = self.scale * lu_solve(self.lu, self.scale * np.r_[top, -r_g + self.A @ y])
+            y = _solve(self.factor, r_c)
+        rhs = -r_g + self.A @ y
+        if self.m_s:
+            rhs = np.concatenate([-r_s + self.H_cs.T @ y, rhs])
+        sol = self.scale * _GETRS(*self.lu, self.scale * rhs)[0]
         d_s, lam = sol[: self.m_s], sol[self.m_s :]
         d_c = -(y + self.Xs @ d_s + self.X @ lam)
         return d_c, d_s, lam
 
 
+def _schur(A, A_s, H_cs, H_ss, X, Xs) -> np.ndarray:
+    """Return :class:`_Kkt`'s K = [[H_ss − H_csᵀXs, A_sᵀ − H_csᵀX], [·ᵀ, −A X]] (X = H⁻¹Aᵀ, Xs = H⁻¹H_cs)."""
+    if not A_s.shape[1]:
+        return -A @ X
+    K12 = A_s.T - H_cs.T @ X
+    return np.block([[H_ss - H_cs.T @ Xs, K12], [K12.T, -A @ X]])
+
+
+class _WorkingSet:
+    """The step QP's working set (:func:`_qp_step`): its rows, their H⁻¹ and :class:`_Kkt`'s K, kept.
+
+    Rows A: the via rows, then the bounds of ``pb.bounds.active`` in its order; X = H⁻¹Aᵀ; K
+    (free times first, :func:`_schur`). A bound joining (row a, x = H⁻¹a; its A_s row 0)
+    borders K with one row and column, k = (−H_csᵀx, −A x) with −aᵀx on the diagonal; one
+    leaving takes its row and column out. Before, A, X and K = −A X were assembled again at
+    every change (30–290 changes a run in the benchmark's hand-position cases): now the
+    products with one row (the QPs of given seed 4's 40 steps: 100 → 74 ms CPU, with the
+    direct LAPACK calls of :class:`_Kkt`). H⁻¹ of each bound's row is kept by (point, joint).
+    """
+
+    def __init__(self, pb: _Problem, factor, A_via: np.ndarray, A_s: np.ndarray, H_time):
+        bounds, n = pb.bounds, pb.n
+        assert bounds is not None  # asked only with bounds
+        self.factor, self.bounds, self.n = factor, bounds, n
+        self.A_s, (self.H_cs, self.H_ss) = A_s, H_time
+        self.m_s, self.m_via = A_s.shape[1], A_via.shape[0]
+        size, width = self.m_via + bounds.lo.size, A_via.shape[1]  # at most every bound held
+        self.A, self.XT = np.empty((size, width)), np.empty((size, width))
+        held = [(p, j) for p, j, _ in bounds.active]
+        columns = [A_via.T, self.H_cs, *(bounds.jacobian(p, j, n)[0][0] for p, j in held)]
+        solved = _solve(factor, np.column_stack(columns))
+        self.Xs = solved[:, self.m_via : self.m_via + self.m_s]
+        self._solved = {key: solved[:, self.m_via + self.m_s + i] for i, key in enumerate(held)}
+        self.m = self.m_via + len(held)
+        self.A[: self.m_via], self.XT[: self.m_via] = A_via, solved[:, : self.m_via].T
+        for i, key in enumerate(held, start=self.m_via):
+            self.A[i], self.XT[i] = bounds.jacobian(*key, n)[0][0], self._solved[key]
+        A_all_s = np.vstack([A_s, np.zeros((len(held), self.m_s))])
+        self.K = _schur(self.A[: self.m], A_all_s, self.H_cs, self.H_ss, self.XT[: self.m].T, self.Xs)
+
+    def solved(self, p: int, j: int) -> np.ndarray:
+        """Return H⁻¹ of bound (p, j)'s row (kept)."""
+        if (p, j) not in self._solved:
+            row = self.bounds.jacobian(p, j, self.n)[0][0]
+            self._solved[p, j] = _solve(self.factor, row)
+        return self._solved[p, j]
+
+    def add(self, p: int, j: int) -> None:
+        """Append bound (p, j)'s row (the caller appends it to the active set)."""
+        m, x = self.m, self.solved(p, j)
+        self.A[m], self.XT[m] = self.bounds.jacobian(p, j, self.n)[0][0], x
+        self.m = m + 1
+        column = -(self.A[: m + 1] @ x)
+        if self.m_s:
+            column = np.concatenate([-(self.H_cs.T @ x), column])
+        size = column.size
+        K = np.empty((size, size))
+        K[:-1, :-1], K[:-1, -1], K[-1] = self.K, column[:-1], column
+        self.K = K
+
+    def remove(self, i: int) -> None:
+        """Take out the working bound of index i (the caller deletes it from the active set)."""
+        row, m = self.m_via + i, self.m
+        self.A[row : m - 1], self.XT[row : m - 1] = self.A[row + 1 : m], self.XT[row + 1 : m]
+        self.m = m - 1
+        keep = np.delete(np.arange(self.K.shape[0]), self.m_s + row)
+        self.K = self.K[np.ix_(keep, keep)]
+
+    def clear(self) -> None:
+        """Keep the via rows alone (the caller empties the active set)."""
+        self.m = self.m_via
+        self.K = self.K[: self.m_s + self.m_via, : self.m_s + self.m_via]
+
+    def system(self) -> _Kkt:
+        """Return the working set's KKT system, factored."""
+        A, X = self.A[: self.m], self.XT[: self.m].T
+        return _Kkt(self.factor, A, self.A_s, self.H_cs, self.H_ss, solved=(X, self.Xs), schur=self.K)
+
+
 def _ordered(s: np.ndarray) -> bool:
     """Whether the normalized times keep :data:`~planner.trajopt.via.MIN_GAP` from each other and the ends."""
-    gaps = np.diff(np.r_[0.0, s, 1.0])
+    gaps = np.diff(np.concatenate([[0.0], s, [1.0]]))
     return bool(np.all(gaps >= MIN_GAP))
 
 
