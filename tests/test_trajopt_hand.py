@@ -103,11 +103,20 @@ def test_hoap2_reach(reach):
     assert pl.metrics.straightness(opt) < 1.01
 
 
-@pytest.mark.parametrize("terminal", ["position", "pose"])
-def test_assembled_hessian_matches_automatic_differentiation(terminal):
+@pytest.mark.parametrize(
+    ("terminal", "vias"),
+    [
+        ("position", ()),
+        ("pose", ()),
+        ("q", (("position", False, True, False), ("q", True, True, True))),
+        ("pose", (("pose", False, False, False), ("position", True, True, False, 3))),
+    ],
+)
+def test_assembled_hessian_matches_automatic_differentiation(terminal, vias):
     """The block-assembled ∇²L given to IPOPT equals CasADi's Hessian of the whole Lagrangian.
 
-    The Lagrangian is λ_f f + λ_gᵀ g (built from the solver's own f and g).
+    The Lagrangian is λ_f f + λ_gᵀ g (built from the solver's own f and g), with the end
+    conditions' and the via points' hand rows (their Hessian blocks on z).
     """
     import casadi as ca
 
@@ -116,13 +125,14 @@ def test_assembled_hessian_matches_automatic_differentiation(terminal):
 
     arm = pl.robots.hoap2()
     layout = Layout(arm.n, 6)
-    nlp, _ = hand_nlp(arm, layout, "hand", terminal)
+    nlp, _ = hand_nlp(arm, layout, "hand", terminal, vias=vias)
     rng = np.random.default_rng(3)
-    x = rng.normal(scale=0.5, size=layout.size)
+    x = rng.normal(scale=0.5, size=nlp.size)
     p = HandNLP.parameters(1e-3, arm.fk(rng.uniform(arm.lower, arm.upper)))
+    p = np.r_[p, rng.uniform(size=nlp.n_p - p.size)]
     m = nlp.lbg.size
     lam_f, lam_g = 0.7, rng.normal(size=m)
-    xs, ps, lf, lg = ca.MX.sym("x", layout.size), ca.MX.sym("p", 13), ca.MX.sym("lf"), ca.MX.sym("lg", m)
+    xs, ps, lf, lg = ca.MX.sym("x", nlp.size), ca.MX.sym("p", nlp.n_p), ca.MX.sym("lf"), ca.MX.sym("lg", m)
     f, g = nlp.oracle(xs, ps)
     auto = ca.Function("H", [xs, ps, lf, lg], [ca.hessian(lf * f + ca.dot(lg, g), xs)[0]])
     H_auto = np.triu(np.asarray(ca.densify(auto(x, p, lam_f, lam_g))))

@@ -280,77 +280,92 @@ def _compiled(functions, name: str, *, differentiated=()):
         shutil.rmtree(folder, ignore_errors=True)
 
 
+def _interval_triu(interval_hess, n: int):
+    """Build one interval's part of ∇²L, by block column: a Function and its 4n × 4n pattern.
+
+    Function (y (4n), h, λ_f, r) → the upper-triangle nonzeros of λ_f H(y, h) + r D (D: ones on
+    the jerk diagonal, r = 2 λ_f w h_s), column-major, as four columns: those of the columns of
+    q_k, q'_k, q''_k and u_k (the order of these variables' columns in the whole ∇²L).
+    """
+    import casadi as ca
+
+    y, h, lam_f, r = ca.MX.sym("y", 4 * n), ca.MX.sym("h"), ca.MX.sym("lam_f"), ca.MX.sym("r")
+    jerks = list(range(3 * n, 4 * n))
+    D = ca.DM(ca.Sparsity.triplet(4 * n, 4 * n, jerks, jerks), 1.0)
+    T = ca.triu(lam_f * interval_hess(y, h) + r * D)
+    colind = T.sparsity().colind()
+    parts = [T.nz[colind[b * n] : colind[(b + 1) * n]] for b in range(4)]
+    return ca.Function("interval_hess_triu", [y, h, lam_f, r], parts), T.sparsity()
+
+
 def _hessian_of_lagrangian(
     arm, layout: Layout, interval_hess, terminal: str, m: int, *, size: int, n_p: int, hand_rows=()
 ):
     """Build the exact Hessian of the Lagrangian from the interval blocks.
 
     The exact ∇²ₓ(λ_f f + λ_gᵀ g) assembled from the interval blocks (the hand cost of
-    interval k depends on its own 4n variables only: block diagonal after a permutation
-    P), the regularization 2 w h_s I on the jerks and the end conditions' Hessian on
-    q_{K−1} (the dynamics are linear). The same values as CasADi's automatic Hessian of
-    the whole graph, at a fraction of its build and evaluation time. The blocks and the
-    end Hessian touch disjoint entries, so triu(Pᵀ blkdiag(H_k) P + S_endᵀ H_end S_end) is
-    one gather of their nonzeros (the index map is found once, by assembling the blocks'
-    nonzero indices with the same formula), plus the regularization on the jerk diagonal.
-    The hand rows of via points (``hand_rows``: (Hessian function, z offset in x, p offset,
-    λ_g offset) each, :func:`_via_hand_rows`) add the Hessian of λᵀg(z) on their own
-    configuration variable z, disjoint from the rest; ``size`` and ``n_p`` are the sizes of
-    x and p.
+    interval k depends on its own 4n variables y_k = (q_k, q'_k, q''_k, u_k) only), the
+    regularization 2 w h_s I on the jerks and the end conditions' Hessian on q_{K−1} (the
+    dynamics are linear). The same values as CasADi's automatic Hessian of the whole graph,
+    at a fraction of its build and evaluation time. The blocks, the end Hessian and the via
+    points' touch disjoint entries, and in x's order (all q, then all q', q'', u, z) the
+    upper triangle's nonzeros, column-major, are: per variable block b, per interval k, the
+    nonzeros of block b's columns of triu(H_k) (:func:`_interval_triu`), the end Hessian's
+    after the q columns, the via points' last. So the output is one concatenation of small
+    pieces in that order: no index map over all nonzeros, which kept the serialized NLP
+    (:func:`hand_nlp`) 2.5 MB larger. The hand rows of via points (``hand_rows``: (Hessian
+    function, z offset in x, p offset, λ_g offset) each, :func:`_via_hand_function`) add the
+    Hessian of λᵀg(z) on their own configuration variable z; ``size`` and ``n_p`` are the
+    sizes of x and p.
     """
     import casadi as ca
 
     n, K, N, h = layout.n, layout.knots, layout.intervals, layout.h
     x, p = ca.MX.sym("x", size), ca.MX.sym("p", n_p)
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", m)
-    blocks = [ca.reshape(x[layout.block(b)], n, -1) for b in ("q", "dq", "ddq", "u")]
-    Y = ca.vertcat(blocks[0][:, :-1], blocks[1][:, :-1], blocks[2][:, :-1], blocks[3])
-    H_cost = _mapped(interval_hess, N)(Y, h)
-    rows, cols = [], []
+    tri, local = _interval_triu(interval_hess, n)
+    starts = [layout.block(b).start for b in ("q", "dq", "ddq", "u")]
+    r_loc, c_loc = local.get_triplet()
+    r = 2.0 * lam_f * p[0] * h
+    calls = []
     for k in range(N):
-        for b, name in enumerate(("q", "dq", "ddq", "u")):
-            rows += [4 * n * k + b * n + j for j in range(n)]
-            cols += [layout.block(name).start + k * n + j for j in range(n)]
-    P = ca.DM(ca.Sparsity.triplet(4 * n * N, size, rows, cols), 1.0)
-    u = layout.block("u")
-    diag_u = ca.DM(
-        ca.Sparsity.triplet(size, size, list(range(u.start, u.stop)), list(range(u.start, u.stop))),
-        1.0,
-    )
-    # index bookkeeping: nonzero i of [0, H_cost.nz] (and of [0, H_end.nz]) carries the value i
-    B_idx = ca.DM(H_cost.sparsity(), ca.DM(range(1, 1 + H_cost.nnz())))
-    C_idx = ca.mtimes([P.T, ca.diagcat(*ca.horzsplit(B_idx, 4 * n)), P])
-    E_idx, H_end = ca.DM(size, size), None
-    if terminal in ("position", "pose"):
-        end = _terminal_function(arm, terminal)
-        qs, ps = ca.SX.sym("q", n), ca.SX.sym("p", 13)
-        lam = ca.SX.sym("lam", end.size1_out(0))
-        end_hess = ca.Function("end_hess", [qs, ps, lam], [ca.hessian(ca.dot(lam, end(qs, ps)), qs)[0]])
-        last = (K - 1) * n
-        H_end = end_hess(x[last : last + n], p[:13], lam_g[3 * n * N : 3 * n * N + end.size1_out(0)])
-        S_end = ca.DM(ca.Sparsity.triplet(n, size, list(range(n)), list(range(last, last + n))), 1.0)
-        E_idx = ca.mtimes([S_end.T, ca.DM(H_end.sparsity(), ca.DM(range(1, 1 + H_end.nnz()))), S_end])
-    vias = []  # (index map, Hessian) of each via point's hand rows
+        y = [starts[b] + k * n + j for b in range(4) for j in range(n)]
+        calls.append((y, tri(x[y], h, lam_f, r)))
+    pieces: list = []
+    rows: list[int] = []
+    cols: list[int] = []
+
+    def add(values, pattern, offsets) -> None:
+        pieces.append(values)
+        rr, cc = pattern
+        rows.extend(offsets[i] for i in rr)
+        cols.extend(offsets[j] for j in cc)
+
+    def triu_block(H, z0: int) -> None:
+        T = ca.triu(H)
+        add(T.nz[:], T.sparsity().get_triplet(), range(z0, z0 + n))
+
+    for b in range(4):
+        sel = [i for i, c in enumerate(c_loc) if b * n <= c < (b + 1) * n]
+        pattern = ([r_loc[i] for i in sel], [c_loc[i] for i in sel])
+        for y, parts in calls:
+            add(parts[b], pattern, y)
+        if b == 0 and terminal in ("position", "pose"):
+            end = _terminal_function(arm, terminal)
+            qs, ps = ca.SX.sym("q", n), ca.SX.sym("p", 13)
+            lam = ca.SX.sym("lam", end.size1_out(0))
+            end_hess = ca.Function("end_hess", [qs, ps, lam], [ca.hessian(ca.dot(lam, end(qs, ps)), qs)[0]])
+            last = starts[0] + (K - 1) * n
+            triu_block(end_hess(x[last : last + n], p[:13], lam_g[3 * n * N : 3 * n * N + end.size1_out(0)]), last)
     for hess, z0, p0, g0 in hand_rows:
-        H_z = hess(x[z0 : z0 + n], p[p0 : p0 + hess.size1_in(1)], lam_g[g0 : g0 + hess.size1_in(2)])
-        S_z = ca.DM(ca.Sparsity.triplet(n, size, list(range(n)), list(range(z0, z0 + n))), 1.0)
-        vias.append((ca.mtimes([S_z.T, ca.DM(H_z.sparsity(), ca.DM(range(1, 1 + H_z.nnz()))), S_z]), H_z))
-    sparsity = ca.triu(C_idx + E_idx + diag_u + sum((idx for idx, _ in vias), ca.DM(size, size))).sparsity()
-
-    def gather(idx, values):
-        index = [int(i) for i in np.asarray(ca.project(ca.triu(idx), sparsity).nonzeros())]
-        return ca.vertcat(ca.MX(1, 1), values.nz[:])[index]
-
-    mask = ca.DM(ca.project(diag_u, sparsity).nonzeros())
-    nz = lam_f * (gather(C_idx, H_cost) + 2.0 * p[0] * h * mask)
-    if H_end is not None:
-        nz += gather(E_idx, H_end)
-    for idx, H_z in vias:
-        nz += gather(idx, H_z)
+        triu_block(hess(x[z0 : z0 + n], p[p0 : p0 + hess.size1_in(1)], lam_g[g0 : g0 + hess.size1_in(2)]), z0)
+    sparsity = ca.Sparsity.triplet(size, size, rows, cols)
+    if sparsity.nnz() != len(rows) or [list(v) for v in sparsity.get_triplet()] != [rows, cols]:
+        raise RuntimeError("the pieces of ∇²L are not in column-major order")  # a bug, never an input
     return ca.Function(
         "nlp_hess_l",
         [x, p, lam_f, lam_g],
-        [ca.MX(sparsity, nz)],
+        [ca.MX(sparsity, ca.vertcat(*pieces))],
         ["x", "p", "lam_f", "lam_g"],
         ["triu_hess_gamma_x_x"],
     )
