@@ -140,6 +140,42 @@ def test_assembled_hessian_matches_automatic_differentiation(terminal, vias):
     np.testing.assert_allclose(H_ours, H_auto, rtol=1e-9, atol=1e-9 * np.max(np.abs(H_auto)))
 
 
+@pytest.mark.parametrize(
+    ("terminal", "rows"),
+    [
+        ("position", {}),
+        ("pose", {"hull": True}),
+        ("q", {"velocity": True}),
+        ("pose", {"hull": True, "velocity": True}),
+    ],
+)
+def test_constraint_jacobian_matches_automatic_differentiation(terminal, rows):
+    """The constant-plus-end-rows ∂g/∂x given to IPOPT equals CasADi's Jacobian of the solver's own g.
+
+    Values at a random point and the sparsity pattern (MUMPS orders the KKT matrix from it).
+    """
+    import casadi as ca
+
+    from planner.trajopt.nlp import HandNLP, hand_nlp
+    from planner.trajopt.transcription import Layout
+
+    arm = pl.robots.hoap2()
+    layout = Layout(arm.n, 6)
+    nlp, _ = hand_nlp(arm, layout, "hand", terminal, **rows)
+    rng = np.random.default_rng(5)
+    x = rng.normal(scale=0.5, size=nlp.size)
+    p = HandNLP.parameters(1e-3, arm.fk(rng.uniform(arm.lower, arm.upper)))
+    xs, ps = ca.MX.sym("x", nlp.size), ca.MX.sym("p", nlp.n_p)
+    _, g = nlp.oracle(xs, ps)
+    auto = ca.Function("J", [xs, ps], [ca.jacobian(g, xs)])
+    ours = nlp.solver.get_function("nlp_jac_g")
+    assert ours.sparsity_out(1) == auto.sparsity_out(0)
+    g_ours, J_ours = ours(x, p)
+    np.testing.assert_allclose(np.asarray(g_ours), np.asarray(nlp.oracle(x, p)[1]), rtol=0, atol=1e-15)
+    J_auto = np.asarray(ca.densify(auto(x, p)))
+    np.testing.assert_allclose(np.asarray(ca.densify(J_ours)), J_auto, rtol=1e-12, atol=1e-12)
+
+
 @pytest.mark.parametrize("robot", ["armar7", "hoap2"])
 def test_taylor_mode_hand_jerk_matches_nested_derivatives_of_fk(robot):
     """The hand's x''' by the Taylor-mode chain equals d³/dε³ of fk_symbolic along q + vε + aε²/2 + uε³/6.

@@ -356,7 +356,9 @@ def _hessian_of_lagrangian(
             lam = ca.SX.sym("lam", end.size1_out(0))
             end_hess = ca.Function("end_hess", [qs, ps, lam], [ca.hessian(ca.dot(lam, end(qs, ps)), qs)[0]])
             last = starts[0] + (K - 1) * n
-            triu_block(end_hess(x[last : last + n], p[:13], lam_g[3 * n * N : 3 * n * N + end.size1_out(0)]), last)
+            triu_block(
+                end_hess(x[last : last + n], p[:13], lam_g[3 * n * N : 3 * n * N + end.size1_out(0)]), last
+            )
     for hess, z0, p0, g0 in hand_rows:
         triu_block(hess(x[z0 : z0 + n], p[p0 : p0 + hess.size1_in(1)], lam_g[g0 : g0 + hess.size1_in(2)]), z0)
     sparsity = ca.Sparsity.triplet(size, size, rows, cols)
@@ -369,6 +371,40 @@ def _hessian_of_lagrangian(
         ["x", "p", "lam_f", "lam_g"],
         ["triu_hess_gamma_x_x"],
     )
+
+
+def _constraint_jacobian(arm, layout: Layout, terminal: str, x, p, G):
+    """Build the Jacobian of the constraint rows without vias: (x, p) → (g, ∂g/∂x).
+
+    Every row but the end conditions' is linear in x with constant coefficients (the
+    dynamics, the Bézier-point and velocity midpoint rows), so ∂g/∂x is one constant
+    matrix (CasADi's own Jacobian evaluated once) whose end-condition entries on q_{K−1}
+    are set from the SX Jacobian of :func:`_terminal_function`. The same values and
+    pattern as CasADi's automatic Jacobian (tested; the rows' linearity is checked here), in a
+    ~3× smaller serialization than its graph (:func:`hand_nlp`).
+    """
+    import casadi as ca
+
+    n, N = layout.n, layout.intervals
+    end = _terminal_function(arm, terminal) if terminal in ("position", "pose") else None
+    m_end = 0 if end is None else end.size1_out(0)
+    J_expr = ca.jacobian(G, x)
+    linear = ca.vertcat(J_expr[: 3 * n * N, :], J_expr[3 * n * N + m_end :, :])
+    if ca.depends_on(linear, ca.vertcat(x, p)):
+        raise RuntimeError("a constraint row other than the end conditions is not linear")  # a bug
+    J0 = ca.Function("jac_g0", [x, p], [J_expr])(np.zeros(x.numel()), np.zeros(p.numel()))
+    J = ca.MX(J0)
+    if end is not None:
+        qs, ps = ca.SX.sym("q", n), ca.SX.sym("p", 13)
+        jac_end = ca.Function("jac_end", [qs, ps], [ca.jacobian(end(qs, ps), qs)])
+        last = (layout.knots - 1) * n
+        rows, cols = jac_end.sparsity_out(0).get_triplet()
+        m = J0.size1()
+        nz = J0.sparsity().get_nz([3 * n * N + r + (last + c) * m for r, c in zip(rows, cols, strict=True)])
+        if min(nz, default=0) < 0:
+            raise RuntimeError("an end-condition entry outside the constraint Jacobian's pattern")  # a bug
+        J.nz[nz] = jac_end(x[last : last + n], p[:13]).nz[:]
+    return ca.Function("nlp_jac_g", [x, p], [G, J], ["x", "p"], ["g", "jac_g_x"])
 
 
 _TARGET_SIZE = {"q": 0, "position": 3, "pose": 12}  # a via point's target parameters
@@ -552,6 +588,8 @@ class HandNLP:
                 arm, layout, hess_fn, terminal, G.shape[0], size=self.size, n_p=self.n_p, hand_rows=hand_rows
             )
             options["hess_lag"] = self.hess_lag
+            if not self.vias:
+                options["jac_g"] = _constraint_jacobian(arm, layout, terminal, x, p, G)
         else:
             f_solver, self.derivatives = f, "interpreted"
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
