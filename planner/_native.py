@@ -115,9 +115,10 @@ def cache_problem(folder: str | None = None) -> str | None:
 def trusted_library(library: str, digest: str | None = None) -> bool:
     """Check a compiled library before it is loaded (:func:`_trusted`), and its SHA-256 when given.
 
-    A library that passes is marked used (:func:`_used`).
+    A library that passes is marked used (:func:`_used`). The content is hashed once, for both.
     """
-    if not (_trusted(library) and (digest is None or file_digest(library) == digest)):
+    content = _checked_digest(library)
+    if content is None or (digest is not None and content != digest):
         return False
     _used(library)
     return True
@@ -125,15 +126,21 @@ def trusted_library(library: str, digest: str | None = None) -> bool:
 
 def _trusted(library: str) -> bool:
     """Check that the library exists, is a regular file not writable by others, and matches its record."""
+    return _checked_digest(library) is not None
+
+
+def _checked_digest(library: str) -> str | None:
+    """Return the SHA-256 of the library when it passes :func:`_trusted`'s checks, else None."""
     try:
         st = os.lstat(library)
         with open(library + ".sha256", encoding="ascii") as fh:
             recorded = fh.read().strip()
     except (OSError, UnicodeDecodeError):
-        return False
+        return None
     if not stat.S_ISREG(st.st_mode) or st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
-        return False
-    return file_digest(library) == recorded
+        return None
+    content = file_digest(library)
+    return content if content == recorded else None
 
 
 def store_checked(path: str, data: bytes) -> None:
