@@ -47,10 +47,13 @@ then Drake's row on seed 0's hand positions.
 same ARMAR reach, 50 knots), each run a new Python process timed from inside (imports and
 arm apart), alternating: with the built NLP in the cache folder (deserialized), with a fresh
 folder holding only the compiled derivatives (the NLP built, then stored), the code of
-``--before PATH`` (a checkout of planner before the NLP cache, when given), and Drake's
-``KinematicTrajectoryOptimization`` first solve (its whole program built and solved, when
-``pydrake`` imports); and the second, warm, call of each process. Wall-clock medians, with
-the processes' CPU time (``time.process_time``, less inflated on a shared machine) beside.
+``--before PATH`` (another checkout of planner, when given: its NLP entries and ``.pyc``
+files made by one untimed process first), and Drake's ``KinematicTrajectoryOptimization``
+first solve (its whole program built and solved, when ``pydrake`` imports); and the second,
+warm, call of each process. Wall-clock medians, with the processes' CPU time
+(``time.process_time``: all threads, less inflated on a shared machine) and the calling
+thread's (``time.thread_time``) beside: more CPU than the calling thread's is other threads'
+work (BLAS, OpenMP) during the call.
 """
 
 from __future__ import annotations
@@ -450,9 +453,10 @@ q0 = np.array([0.2, 0.3, -0.5, 1.2, 1.0, 0.1, 0.0])
 target = arm.position(q0) + np.array([0.08, -0.05, 0.06])
 calls = []
 for _ in range(2):
-    start, cpu = time.perf_counter(), time.process_time()
+    start, cpu, thread = time.perf_counter(), time.process_time(), time.thread_time()
     opt = min_jerk(arm, q0, target=target, duration=1.0, knots=50, cost="hand")
-    calls.append((time.perf_counter() - start, opt.info["build_time"], time.process_time() - cpu))
+    calls.append((time.perf_counter() - start, opt.info["build_time"], time.process_time() - cpu,
+                  time.thread_time() - thread))
 print(json.dumps({"import": imported, "calls": calls, "hand_jerk": opt.info["hand_jerk"],
                   "derivatives": opt.info["derivatives"], "package": pl.__file__}))
 """
@@ -502,7 +506,10 @@ def bench_first_call(repeat: int, before: str | None) -> list:
     base["PYTHONPATH"] = os.pathsep.join(filter(None, [root, base.get("PYTHONPATH")]))
     cases = {"NLP cache hit (deserialized)": None, "NLP cache miss (built, then stored)": "fresh"}
     if before:
-        cases["before the NLP cache (--before)"] = "before"
+        cases["the code of --before"] = "before"
+        env = dict(base, PYTHONPATH=os.pathsep.join(filter(None, [before, os.environ.get("PYTHONPATH")])))
+        with tempfile.TemporaryDirectory() as cwd:
+            _child(_FIRST_CALL, env, cwd)  # untimed: its NLP entry and .pyc files exist
     if _has_drake():
         cases["Drake KinematicTrajectoryOptimization (jerk bounds)"] = "drake"
     results: dict = {name: [] for name in cases}
@@ -527,6 +534,9 @@ def bench_first_call(repeat: int, before: str | None) -> list:
         build = [r["calls"][0][1] for r in runs]
         cpu = [1e3 * _median([r["calls"][i][2] for r in runs]) for i in (0, 1)]
         note = f"{len(runs)} processes; CPU time {cpu[0]:.0f} / {cpu[1]:.0f} ms"
+        if len(runs[0]["calls"][0]) > 3:
+            own = [1e3 * _median([r["calls"][i][3] for r in runs]) for i in (0, 1)]
+            note += f" (calling thread {own[0]:.0f} / {own[1]:.0f} ms)"
         note += f"; import {1e3 * _median([r['import'] for r in runs]):.0f} ms"
         if "package" in runs[0]:
             note += f", planner from {os.path.dirname(os.path.dirname(runs[0]['package']))}"
@@ -906,7 +916,7 @@ def main(argv=None) -> None:
     parser.add_argument("--first-call", action="store_true", help="the first-call benchmark only")
     parser.add_argument("--via", action="store_true", help="the via-point benchmark only")
     parser.add_argument("--only", help="with --via: only the cases whose label contains this text")
-    parser.add_argument("--before", help="with --first-call: a checkout of planner before the NLP cache")
+    parser.add_argument("--before", help="with --first-call: another checkout of planner to compare with")
     parser.add_argument(
         "--seeds",
         type=int,
