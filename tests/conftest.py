@@ -18,6 +18,26 @@ from hypothesis import HealthCheck, settings
 
 import planner as pl
 
+
+def _import_every_module() -> None:
+    """Import every module of ``planner`` (not the compiled kernels, loaded by ctypes).
+
+    Hypothesis draws some values from the constants of the local modules in ``sys.modules``, so
+    without this a test's cases depended on which test files ran before it (a case of
+    tests/test_ik_srs_rounded.py was drawn only after tests/test_ik_near*.py). With every module
+    loaded first, each test draws the same cases alone, in any order, and in the whole suite.
+    """
+    import importlib
+    import pkgutil
+
+    for info in pkgutil.walk_packages(pl.__path__, "planner."):
+        spec = info.module_finder.find_spec(info.name, None)
+        if spec is not None and spec.origin is not None and spec.origin.endswith(".py"):
+            importlib.import_module(info.name)
+
+
+_import_every_module()
+
 # The property tests draw the same cases on every run, as a regression suite should (a red run
 # is a change of the code, not of the draw); PLANNER_HYPOTHESIS=explore draws new cases.
 settings.register_profile("repeatable", derandomize=True, database=None)
