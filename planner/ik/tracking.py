@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 __all__: list[str] = []
 
@@ -73,6 +72,9 @@ def _log_rotation(R) -> np.ndarray:
     if s < 1e-12 and c > 0:
         return v
     if np.pi - math.atan2(s, c) < 1e-6:
+        # imported here: scipy.spatial costs ~60-100 ms to import, and only this rare branch needs it
+        from scipy.spatial.transform import Rotation
+
         return Rotation.from_matrix(R).as_rotvec()
     return (math.atan2(s, c) / s) * v
 
