@@ -828,6 +828,11 @@ def _rate_free_times(pb: _Problem, end, hull) -> np.ndarray:
     return _solve_through(free_pb, "q", end, end, (lb, ub), hull, None, {})[4]
 
 
+#: The fraction of the forward pass's move time Σ_k max_j |Δq_k,j| / v_max,j that the IK
+#: configurations chosen over both passes must save to replace it (:func:`_ik_configurations`).
+_BRANCH_GAIN = 0.1
+
+
 def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
     """Return a configuration (n,) per via point: its own, or an IK solution of a hand point.
 
@@ -837,8 +842,14 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
     limit from where the next pose lies on another branch (a wrist flip). Of the candidate
     sequences the one of least Σ_k max_j |q_k+1,j − q_k,j| / v_max,j (the time [s] each move
     takes at the velocity bound, v_max = 1 rad/s without one) is chosen, by dynamic
-    programming. Every candidate is the IK's verified answer (pose within 1e-10); None when
-    an IK fails.
+    programming, where it is shorter than the forward pass by more than :data:`_BRANCH_GAIN`
+    of it; else the forward pass is kept. A branch jump of the forward pass costs a large
+    move (the wrist flip: 2.6 rad); where both passes are on the same branches they differ by
+    ~0.01–0.04 rad and by 0.5–4 % in that sum (ARMAR through 5 hand positions, seeds 0–5 of
+    benchmarks/trajopt.py), and such a choice only moved the start of the hand-cost Newton
+    run: from it, seed 4 took more than its 40 steps and was declined to IPOPT (2.9 s and
+    14.9 s CPU, against 0.3 s from the forward pass). Every candidate is the IK's verified
+    answer (pose within 1e-10); None when an IK fails.
     """
     from planner.ik import solve_numeric
 
@@ -866,6 +877,9 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
         ]
         cost = [c for c, _ in step]
         paths = [[*paths[i], q] for (_, i), q in zip(step, options, strict=True)]
+    moves = np.abs(np.diff(np.array([pb.q0, *forward]), axis=0)) / rate
+    if min(cost) >= (1.0 - _BRANCH_GAIN) * float(np.sum(np.max(moves, axis=1))):
+        return forward
     return paths[int(np.argmin(cost))][1:]
 
 
