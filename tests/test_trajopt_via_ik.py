@@ -93,3 +93,41 @@ def test_the_guess_ends_near_the_last_via_point(tmp_path):
     traj = optimal(problem, problem.task)
     assert traj.info["knots_tried"] == [problem.task.knots] == [21]
     verify(problem, traj)
+
+
+def test_near_equal_sequences_keep_the_forward_pass():
+    """ARMAR through the via benchmark's 5 hand positions (seed 4): both passes on one branch.
+
+    The backward pass saves 1.7 % of the forward pass's move time there (0.01–0.02 rad apart):
+    the forward pass stays (each configuration the IK nearest the previous one, computed here),
+    and the hand-cost Newton run from it converges (the near-equal choice was declined to IPOPT
+    after its 40 steps).
+    """
+    import planner as pl
+    from planner.ik import solve_numeric
+    from planner.trajopt.via import Via
+
+    arm = pl.robots.armar7()
+    q0 = np.array([0.2, 0.3, -0.5, 1.2, 1.0, 0.1, 0.0])
+    qg = np.array([0.5, 0.1, -0.8, 0.9, 1.5, -0.1, 0.2])
+    rng = np.random.default_rng(4)
+    positions = [arm.position(q0 + (qg - q0) * (i + 1) / 6 + rng.uniform(-0.1, 0.1, 7)) for i in range(5)]
+    times = 2.0 * np.arange(1, 6) / 6
+    via = [Via.hand(p, t=t) for p, t in zip(positions, times, strict=True)]
+    pb = min_jerk_module._problem(
+        arm, q0, arm.position(qg), None, 2.0, 50, "hand", None, None, None, None, None, 1e-4, via
+    )  # fmt: skip
+    forward, q = [], q0
+    for p in positions:
+        q = np.asarray(solve_numeric(arm, p, q), dtype=float)
+        forward.append(q)
+    chosen = min_jerk_module._ik_configurations(pb)
+    np.testing.assert_array_equal(np.array(chosen), np.array(forward))
+    for q, p in zip(chosen, positions, strict=True):
+        assert np.linalg.norm(arm.position(q) - p) < 1e-9 and arm.within_limits(q, tol=0.0)
+    traj = pl.trajopt.min_jerk(
+        arm, q0, target=arm.position(qg), duration=2.0, knots=50, v_max=None, via=via, cost="hand"
+    )
+    assert traj.info["solver"] == "newton"
+    for v, t in zip(positions, times, strict=True):
+        assert np.linalg.norm(arm.position(traj.at(t)[0]) - v) < 1e-9
