@@ -186,3 +186,35 @@ def test_through_the_shoulder_on_its_limit(arms, q):
         assert r[6] == q[6]
     Q, ok = ik.solve_batch(T[None], np.array([q[6]]))
     assert ok.any() and all(_error(arm, r, T) <= 1e-11 for r in Q[0][ok[0]])
+
+
+@settings(
+    derandomize=True,
+    deadline=None,
+    max_examples=40,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(
+    u=st.lists(st.floats(0.01, 0.99), min_size=7, max_size=7),
+    q4=st.one_of(st.just(0.0), st.floats(-12.0, -6.0).map(lambda e: -(10.0**e))),
+)
+def test_solve_at_q4_next_to_its_zero_limit(arms, u, q4):
+    """q4 within 0 … 1e-6 below pybullet's upper limit 0 (axes 3 and 5 coincide at q4 = 0), 8 decimals.
+
+    solve(fk(q), q7) was empty on ~1 in 10 such seeds (held out: q4 = −1e-10, −1e-8): the
+    ideal arm fixes only q3 + q5 there and its rows' split, 0.9 … 4 rad from q's, stalls on
+    the real arm. Rows: every one reproduces T (Pinocchio FK, 1e-11) within the limits at q7;
+    solve_batch has one too.
+    """
+    arm, ik = arms["q4_zero"]
+    q = arm.lower + np.array(u) * (arm.upper - arm.lower)
+    q[3] = q4
+    T = arm.fk(q)
+    rows = ik.solve(T, q[6])
+    assert len(rows), q.tolist()
+    for r in rows:
+        assert _error(arm, r, T) <= 1e-11 and np.all(r >= arm.lower) and np.all(r <= arm.upper)
+        assert r[6] == q[6]
+    Q, ok = ik.solve_batch(T[None], np.array([q[6]]))
+    assert ok.any(), q.tolist()
+    assert all(_error(arm, r, T) <= 1e-11 for r in Q[0][ok[0]])

@@ -108,7 +108,8 @@ _FOLD_GAIN = 100.0  # ... or this times the deviation, for the rows of a fold (_
 _FEASIBLE_REACH = 1e-6  # rad: with no ideal row at or beside t, the nearest feasible t this far ...
 _FEASIBLE_GAIN = 1000.0  # ... or this times the deviation seeds solve (_nearest_feasible)
 _FOLD_SAME = 1e-4  # rad: a row beside t this close to one at t is that one
-_SPLIT_SLACK = 1e-6  # rad: a re-split's q1 + q3 this far from the row's (clipped into both ranges)
+_SPLIT_SLACK = 1e-6  # rad: a re-split's q_a + q_b this far from the row's (clipped into both ranges)
+_PANDA_PAIRS = ((0, 1, 2), (2, 3, 4))  # (a, m, b): the Panda's axes a and b coincide where q_m = 0
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
 _PIN = 0.3  # rad: an aligned-corner seed's odd joints this near a limit are also tried on it (_pinned)
@@ -523,7 +524,7 @@ class NearIK:
         q2 within ~1e-7 of 0 on an arm 1e-8 off its structure: σ_min(J) ~ |q2|) Newton's
         damping λ ≥ 1e-12 shrinks the step along the near-null direction by σ²/(σ² + λ) and the
         polish stops at ‖e‖ ~ 1e-9, though a solution lies one undamped step away. Where that
-        fails too at the Panda's shoulder, the row re-split (:meth:`_resplit`).
+        fails too at the Panda's shoulder (or q4 = 0), the row re-split (:meth:`_resplit`).
         """
         held = self._hold if hold else None
         p, err = self._polisher.polish(T, q, hold=held)
@@ -539,34 +540,39 @@ class NearIK:
         return (p, False) if root is None else (root, True)
 
     def _resplit(self, T: np.ndarray, q: np.ndarray, mask: np.ndarray | None) -> np.ndarray | None:
-        """Return the Panda row q (7,) at its shoulder singularity re-split and finished, or None.
+        """Return the Panda row q (7,) at an aligned pair re-split and finished, or None.
 
-        With q2 within :data:`_ALIGNED_BAND` of 0 the ideal arm fixes only σ = q1 + q3 there
-        (modulo 2π: it returns one of σ, σ ± 2π); the real arm, its axes 1 and 3 off by δ,
-        isolated splits, where the error ~ δ |sin(q1 − q1*)| along the splits is too flat for
-        Gauss–Newton to cross. The splits (q1, σ' − q1) for σ' in {σ, σ ± 2π} and q1 on a grid
-        of :data:`_GRID` values over its range and where q1 or q3 is on a limit (clipped into
-        both ranges; nearest q's q1 first) are finished, q7 held: the first that passes. (With
-        6-decimal constants, δ = 6.5e-7, the circle breaks into several roots, e.g. 0.2 rad
-        apart: this finds one of them, not all.)
+        With q2 within :data:`_ALIGNED_BAND` of 0 axes 1 and 3 coincide, with q4 there axes 3
+        and 5 (a₄ = −a₅ = 0.0825 m: pybullet's Panda, whose q4 upper limit is 0): the ideal arm
+        fixes only the pair's sum σ = q_a + q_b (modulo 2π: it returns one of σ, σ ± 2π);
+        the real arm, its axes off by δ, isolated splits, where the error ~ δ |sin(q_a − q_a*)|
+        along the splits is too flat for Gauss–Newton to cross. For each such pair
+        (:data:`_PANDA_PAIRS`) the splits (q_a, σ' − q_a) for σ' in {σ, σ ± 2π} and q_a on a
+        grid of :data:`_GRID` values over its range and where q_a or q_b is on a limit
+        (clipped into both ranges; nearest q's q_a first) are finished, q7 held: the first
+        that passes. (With 6-decimal constants, δ = 6.5e-7, the circle breaks into several
+        roots, e.g. 0.2 rad apart: this finds one of them, not all.)
         """
-        if self.structure != "panda" or mask is None or abs(math.sin(q[1])) > _ALIGNED_BAND:
+        if self.structure != "panda" or mask is None:
             return None
         lo, hi = self.lower, self.upper
-        splits = []
-        for total in q[0] + q[2] + np.array([0.0, -2.0 * math.pi, 2.0 * math.pi]):
-            firsts = np.concatenate([np.linspace(lo[0], hi[0], _GRID), [total - hi[2], total - lo[2]]])
-            for first in firsts:
-                q1 = min(max(first, lo[0]), hi[0])
-                q3 = min(max(total - q1, lo[2]), hi[2])
-                if abs(q1 + q3 - total) <= _SPLIT_SLACK:  # (a sum at the corner of both limits: clipped)
-                    splits.append((abs(q1 - q[0]) + abs(total - q[0] - q[2]), q1, q3))
-        for _gap, q1, q3 in sorted(splits):
-            x = q.copy()
-            x[0], x[2] = q1, q3
-            p, _ = self._polisher.finish(T, x, held=mask)
-            if self._passes(T, p[None])[0]:
-                return p
+        for a, mid, b in _PANDA_PAIRS:
+            if abs(math.sin(q[mid])) > _ALIGNED_BAND:
+                continue
+            splits = []
+            for total in q[a] + q[b] + np.array([0.0, -2.0 * math.pi, 2.0 * math.pi]):
+                firsts = np.concatenate([np.linspace(lo[a], hi[a], _GRID), [total - hi[b], total - lo[b]]])
+                for first in firsts:
+                    qa = min(max(first, lo[a]), hi[a])
+                    qb = min(max(total - qa, lo[b]), hi[b])
+                    if abs(qa + qb - total) <= _SPLIT_SLACK:  # (a sum at the corner of both limits: clipped)
+                        splits.append((abs(qa - q[a]) + abs(total - q[a] - q[b]), qa, qb))
+            for _gap, qa, qb in sorted(splits):
+                x = q.copy()
+                x[a], x[b] = qa, qb
+                p, _ = self._polisher.finish(T, x, held=mask)
+                if self._passes(T, p[None])[0]:
+                    return p
         return None
 
     def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights) -> np.ndarray:
