@@ -218,3 +218,43 @@ def test_solve_at_q4_next_to_its_zero_limit(arms, u, q4):
     Q, ok = ik.solve_batch(T[None], np.array([q[6]]))
     assert ok.any(), q.tolist()
     assert all(_error(arm, r, T) <= 1e-11 for r in Q[0][ok[0]])
+
+
+@st.composite
+def shoulder_on_limits(draw):
+    """(digits, q, q_ref): q2 = 0, q4 on a limit (or another joint on one), q_ref within 0.3 rad of q."""
+    digits = draw(st.sampled_from([6, 8]))
+    u = np.array(draw(st.lists(st.floats(0.01, 0.99), min_size=7, max_size=7)))
+    u[draw(st.sampled_from([3, 3, 0, 2, 4, 5, 6]))] = draw(st.sampled_from([0.0, 1.0]))
+    noise = np.array(draw(st.lists(st.floats(-0.3, 0.3), min_size=7, max_size=7)))
+    return digits, u, noise
+
+
+@settings(
+    derandomize=True,
+    deadline=None,
+    max_examples=100,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(case=shoulder_on_limits())
+def test_nearest_at_the_shoulder_with_joints_on_limits(arms, case):
+    """nearest(fk(q), q_ref) at q2 = 0 with q4 (or another joint) on a limit is no farther than q.
+
+    Held out: 4 of 60 such poses answered 3.10 (1.43) where q is at 0.11 (0.14) squared
+    distance. The ideal arm's nearest there lies on its circle of q1 + q3 splits or beyond
+    q4's limit; the real arm's roots are isolated splits. Truths: q itself, and the local
+    descent from q along the arm's own solutions (each checked by Pinocchio FK to 1e-12):
+    the answer is at most 1e-5 rad farther than either (the descent's stop at q2 = 0, where
+    the real arm's solutions nearly form a continuum).
+    """
+    digits, u, noise = case
+    arm, ik = arms[digits]
+    q = arm.lower + u * (arm.upper - arm.lower)
+    q[1] = 0.0
+    q_ref = np.clip(q + noise, arm.lower, arm.upper)
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert _error(arm, s, T) <= 1e-12 and np.all(s >= arm.lower) and np.all(s <= arm.upper)
+    known = [q, ik._polisher.descend(T, q, q_ref, tol=1e-13)]
+    best = min(float(np.linalg.norm(x - q_ref)) for x in known if _error(arm, x, T) <= 1e-12)
+    assert np.linalg.norm(s - q_ref) <= best + 1e-5, (q.tolist(), q_ref.tolist())

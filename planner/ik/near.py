@@ -110,6 +110,7 @@ _FEASIBLE_GAIN = 1000.0  # ... or this times the deviation seeds solve (_nearest
 _FOLD_SAME = 1e-4  # rad: a row beside t this close to one at t is that one
 _SPLIT_SLACK = 1e-6  # rad: a re-split's q_a + q_b this far from the row's (clipped into both ranges)
 _PANDA_PAIRS = ((0, 1, 2), (2, 3, 4))  # (a, m, b): the Panda's axes a and b coincide where q_m = 0
+_SPLITS_TRIED = 12  # at most this many splits of an aligned pair finished for nearest (_split_roots)
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
 _PIN = 0.3  # rad: an aligned-corner seed's odd joints this near a limit are also tried on it (_pinned)
@@ -542,6 +543,20 @@ class NearIK:
     def _resplit(self, T: np.ndarray, q: np.ndarray, mask: np.ndarray | None) -> np.ndarray | None:
         """Return the Panda row q (7,) at an aligned pair re-split and finished, or None.
 
+        The splits of :meth:`_splits`, nearest q's first, finished with the joints of ``mask``
+        held (None: none): the first that passes. (With 6-decimal constants, δ = 6.5e-7, the
+        circle breaks into several roots, e.g. 0.2 rad apart: this finds one of them, not all;
+        :meth:`_split_roots` finds those it can.)
+        """
+        for x in self._splits(q):
+            p, _ = self._polisher.finish(T, x, held=mask)
+            if self._passes(T, p[None])[0]:
+                return p
+        return None
+
+    def _splits(self, q: np.ndarray) -> list[np.ndarray]:
+        """Return q (7,) with the sum of each aligned Panda pair near q's re-split, nearest q's first.
+
         With q2 within :data:`_ALIGNED_BAND` of 0 axes 1 and 3 coincide, with q4 there axes 3
         and 5 (a₄ = −a₅ = 0.0825 m: pybullet's Panda, whose q4 upper limit is 0): the ideal arm
         fixes only the pair's sum σ = q_a + q_b (modulo 2π: it returns one of σ, σ ± 2π);
@@ -549,13 +564,12 @@ class NearIK:
         along the splits is too flat for Gauss–Newton to cross. For each such pair
         (:data:`_PANDA_PAIRS`) the splits (q_a, σ' − q_a) for σ' in {σ, σ ± 2π} and q_a on a
         grid of :data:`_GRID` values over its range and where q_a or q_b is on a limit
-        (clipped into both ranges; nearest q's q_a first) are finished, q7 held: the first
-        that passes. (With 6-decimal constants, δ = 6.5e-7, the circle breaks into several
-        roots, e.g. 0.2 rad apart: this finds one of them, not all.)
+        (clipped into both ranges). Empty for the other structures and away from such pairs.
         """
-        if self.structure != "panda" or mask is None:
-            return None
+        if self.structure != "panda":
+            return []
         lo, hi = self.lower, self.upper
+        out = []
         for a, mid, b in _PANDA_PAIRS:
             if abs(math.sin(q[mid])) > _ALIGNED_BAND:
                 continue
@@ -570,10 +584,33 @@ class NearIK:
             for _gap, qa, qb in sorted(splits):
                 x = q.copy()
                 x[a], x[b] = qa, qb
-                p, _ = self._polisher.finish(T, x, held=mask)
-                if self._passes(T, p[None])[0]:
-                    return p
-        return None
+                out.append(x)
+        return out
+
+    def _split_roots(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> list[np.ndarray]:
+        """Return the solutions finished from every split of q (:meth:`_splits`), descended toward ref.
+
+        The real Panda's roots at an aligned pair are isolated points of the ideal arm's circle
+        of splits, several of them (6 decimals: ~0.2 rad apart); the nearest to ref need not be
+        the one the ideal arm's nearest polishes onto (on the 6-decimal Panda at q2 = 0 with q4
+        on its limit that one was 9e-3 farther, 0.11 with 8 decimals). The splits nearest ref
+        first, at most :data:`_SPLITS_TRIED` finished (each ~1 ms), until :data:`_STARTS`
+        distinct roots (farther than :data:`_FOLD_SAME` from those before) are found; each is
+        descended: those that pass the check.
+        """
+        roots: list[np.ndarray] = []
+        for x in sorted(self._splits(q), key=lambda x: _dist(x, ref, w))[:_SPLITS_TRIED]:
+            p, err = self._polisher.finish(T, x)
+            if err <= _POLISHED_TOL and all(np.abs(p - r).max() > _FOLD_SAME for r in roots):
+                roots.append(p)
+                if len(roots) >= _STARTS:
+                    break
+        out = []
+        for p in roots:
+            p = self._polisher.descend(T, p, ref, weights=w, tol=0.1 * POSE_TOL)
+            if self._passes(T, p[None])[0]:
+                out.append(p)
+        return out
 
     def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights) -> np.ndarray:
         """Return the numeric IK's answer from q_ref, polished and checked.
@@ -791,7 +828,9 @@ class NearIK:
         """Return the solution (7,) nearest to q_ref in Σ w_j (θ_j − r_j)² (weights w ≥ 0, default 1).
 
         The ideal arm's global nearest (``options`` as its solver takes them, e.g. ``margin``)
-        polished on the arm, then the descent along the arm's own solutions to the locally
+        and the widened ideal arm's (:meth:`_widened`: beyond a limit, clipped) polished on the
+        arm, at the Panda's aligned pairs (q2 or q4 at 0) also the real roots of their splits
+        (:meth:`_split_roots`), then the descent along the arm's own solutions to the locally
         nearest one (:meth:`planner.ik.polish.Polisher.descend`), against the local solve from
         q_ref (near a limit the ideal arm's nearest can lie in another region than the arm's:
         the nearer of the two is returned). Where that fails the check
@@ -828,9 +867,17 @@ class NearIK:
                     seed = self.ideal.nearest(pulled, ref, weights=w, **options)
                 except (Unreachable, SolverError):
                     seed = None
-        if seed is None:  # none within the ideal arm's limits: the nearest of its widened ranges
-            seed = self._wide_nearest(T, ref, w, options)
-        best = None if seed is None else self._refine(T, seed, ref, w)
+        # the widened ideal arm's nearest: where it lies beyond a limit (clipped, so not the ideal
+        # arm's), the real arm's counterpart can be inside it (a joint on its limit) and nearer
+        wide_seed = self._wide_nearest(T, ref, w, options)
+        firsts = [x for x in (seed, wide_seed) if x is not None]
+        if len(firsts) == 2 and np.abs(firsts[1] - firsts[0]).max() <= _SAME:
+            firsts = firsts[:1]
+        seed = firsts[0] if firsts else None
+        found = [x for x in (self._refine(T, x, ref, w) for x in firsts) if x is not None]
+        for x in firsts:  # the Panda at an aligned pair: the real arm's roots of x's splits
+            found += self._split_roots(T, x, ref, w)
+        best = min(found, key=lambda x: _dist(x, ref, w)) if found else None
         if best is not None and not self._doubtful(T, best):
             # near a limit the ideal arm's nearest can lie in another region than the arm's:
             # the local solve from q_ref competes
@@ -841,7 +888,7 @@ class NearIK:
         # the other seeds: the ideal arm's solutions on a grid of its redundancy parameter and at
         # its intervals' ends and middles (near the stretched elbow also at the poses of other
         # elbow angles), the nearest polished, the nearest of those descended
-        found = [] if best is None else [best]
+        found = [] if best is None else [best]  # (best: the nearest of the seeds' solutions)
         grid = self._grid()
         rows: list[np.ndarray] = []
         branches: list[np.ndarray] = []
@@ -1232,11 +1279,24 @@ class NearIK:
     def _refine(self, T: np.ndarray, seed: np.ndarray, ref: np.ndarray, w) -> np.ndarray | None:
         """Return the seed polished (the parameter held, else free) and descended toward ref, or None.
 
-        None when the result fails the check (:meth:`_passes`).
+        None when the result fails the check (:meth:`_passes`). Where the polish stalls, undamped
+        Gauss–Newton from the seed itself, then with its joints on a limit held, then (the
+        Panda) re-split (:meth:`_resplit`): at q2 = 0 with q4 on its limit, 6 decimals, Newton
+        from the widened ideal arm's seed stops at 3e-10 where Gauss–Newton from the seed
+        reaches the pose, and from the ideal arm's at 5e-12 where only another split of
+        q1 + q3 does (q7 free: at the seed's own q7 the real arm has no solution).
         """
         p, err = self._polish(T, seed)
-        if err > _POLISHED_TOL:
-            return None
+        on_limit = (seed == self.lower) | (seed == self.upper)
+        for held in (None, on_limit) if on_limit.any() else (None,):
+            if err <= _POLISHED_TOL:
+                break
+            p, err = min((p, err), self._polisher.finish(T, seed, held=held), key=lambda c: c[1])
+        if err > _POLISHED_TOL:  # the Panda at an aligned pair: the seed re-split, every joint free
+            root = self._resplit(T, seed, None)
+            if root is None:
+                return None
+            p, err = root, float(self._polisher.pose_error(T, root[None])[0])
         p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
         return p if self._passes(T, p[None])[0] else None
 
