@@ -395,3 +395,100 @@ def test_known_farther_than_a_known_solution(rounded, case):  # noqa: F811
     assert pose_error(arm, s, T) <= 1e-12
     slack = (1e-8, 1e-5)[case]
     assert np.linalg.norm(s - q_ref) <= np.linalg.norm(known - q_ref) + slack, np.linalg.norm(s - q_ref)
+
+
+# (digits, q, q_ref) of a held-out run (pybullet's iiwa, π/2 and the limits rounded, no offset;
+# issue 18 family 3): nearest answered farther than the numeric IK's answer from q_ref (descended,
+# reproducing T to 1e-12): 1.995 against 1.985, 2.232 against 2.222, 0.013596 against 0.013592.
+# The numeric IK from q_ref now competes at aligned axes
+NUMERIC_NEARER = [
+    (8, [2.96705973, 1.5088823345951359, 2.5162916094064176, 1e-10, 2.96705973, 1e-10, -1.8606725014811065],
+     [2.962030883527345, 1.517568055360293, 2.515085598405728, 0.0054711246661859805, 2.96705973,
+      -0.00633287503789745, -1.8647539645409184]),
+    (8, [0.04593975062473854, 0.3795027937289661, -2.96705973, 1e-06, -1.2483238068256075, -1e-10,
+         0.39990061728130755],
+     [0.8588788233910618, -0.9462537307083945, 2.0637947682523574, -0.9222775225408568, 0.9875872907823098,
+      0.27418470277764895, 0.7533217357391351]),
+    (6, [0.6887883958001293, -1e-10, 1.07050302687849, -1e-08, -2.4189064108215335, -0.4846134467550447,
+         -1.0154174859131517],
+     [-0.17284276509013008, 1.9791244045849825, -2.7580689950477324, -0.5187654419583827, -0.9438813331017832,
+      -0.3796731854973554, 2.165064891578185]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("digits, q, q_ref", NUMERIC_NEARER)
+def test_nearest_no_farther_than_the_numeric_ik(rounded, digits, q, q_ref):  # noqa: F811
+    """nearest(fk(q), q_ref) is no farther (1e-8) than the numeric IK's verified answer from q_ref."""
+    arm, ik = rounded(digits, 0.0, 0)
+    q, q_ref = np.array(q), np.array(q_ref)
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper) and pose_error(arm, s, T) <= 1e-12
+    y = pl.ik.solve_numeric(arm, T, q_ref, closed_form=False)
+    y = ik._polisher.descend(T, y, q_ref, tol=1e-13)
+    assert pose_error(arm, y, T) <= 1e-12 and np.all(y >= arm.lower) and np.all(y <= arm.upper)
+    assert np.linalg.norm(s - q_ref) <= min(np.linalg.norm(y - q_ref), np.linalg.norm(q - q_ref)) + 1e-8
+
+
+# the same run's other "misses": the numeric IK stopped nearer q_ref but 1.5e-12 (2.8e-12) short
+# of the pose, the error along the stretched arm (z), σ_min(J) ~ 2e-12: a stationary point of ‖e‖
+# (e ⟂ range J), not a solution, which NearIK rightly does not accept (its 1e-12 is no rounding
+# floor: the hand is ~1.3 m from the base, its FK exact to ~1e-16)
+SHORT_OF_THE_POSE = [
+    ([-2.1403660035565215, 1e-06, 2.96705973, 1e-06, 2.96705973, 1.999399782121417, 2.8197656991393827],
+     [-1.0810054837811547, -0.056959401707441515, 2.2188166437539127, 1.745392536970639, -0.8101058788936113,
+      0.2876385158097423, -1.044612449428603]),
+    ([2.96705973, 1e-06, -2.425349314978859, 0.0, -2.0010768425553858, -1.6292820606309049,
+      2.760200295565675],
+     [-0.4669686540491118, -0.43241253450025163, -2.0775537715542387, -1.5553351217134206,
+      0.12672962245330233, 0.27643437532792436, 0.1095777457607312]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("q, q_ref", SHORT_OF_THE_POSE)
+def test_the_numeric_ik_stops_short_of_the_pose(rounded, q, q_ref):  # noqa: F811
+    """There the numeric IK's point misses T by > 1e-12 with e ⟂ range J (‖Jᵀe‖ ≤ 1e-3 σ_max ‖e‖).
+
+    nearest answers a verified solution (1e-12) within the limits, no farther than q.
+    """
+    arm, ik = rounded(8, 0.0, 0)
+    q, q_ref = np.array(q), np.array(q_ref)
+    T = arm.fk(q)
+    y = pl.ik.solve_numeric(arm, T, q_ref, closed_form=False)
+    y = ik._polisher.descend(T, y, q_ref, tol=1e-13)
+    e, J = ik._polisher._search(T).error_jacobian(y)
+    assert pose_error(arm, y, T) > 1e-12
+    assert np.linalg.norm(J.T @ e) <= 1e-3 * np.linalg.norm(J, 2) * np.linalg.norm(e)
+    assert pose_error(arm, ik._polisher.finish(T, y)[0], T) > 1e-12
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper) and pose_error(arm, s, T) <= 1e-12
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-8
+
+
+# (digits, q, q_ref) of the same run where q itself was nearer: 0.4816 against 0.4794 (8 decimals,
+# the corner, θ1 on its limit), 0.3570 against 0.3554 (6, θ2 = θ4 ≈ 0, θ5 and θ7 on limits), and
+# 1.2e-6 farther (6, the corner, θ1 on its limit). J's σ_min there is 1e-18 … 1e-15 of σ_max: the
+# solutions near q are more than a curve and the one-dimensional descents crept; the descent
+# over the flat set (Polisher.descend_flat) now follows them
+Q_NEARER = [
+    (8, [-2.96705973, 1e-06, 2.221367202573173, -1e-10, -0.11400388873626799, 1e-08, 1.7703201750368334],
+     [-2.8278560126060635, 0.06862494816939799, 1.9383864216412858, 0.13153186359604419,
+      -0.4044088510221248, 0.15477061141385684, 1.7779754089940802]),
+    (6, [-0.5574725055242729, -1e-08, 0.9780971740269901, -1e-10, -2.96706, 1.8667053175065065, 3.054326],
+     [-0.3632800245142963, 0.10863695028368923, 1.2419823569128547, 0.07744847362490628, -2.96706,
+      1.9009878450016764, 3.054326]),
+    (6, [2.96706, -1e-08, -2.772094179221552, 1e-08, -1.1745372513658943, 0.0, 1.2094269690581618],
+     [2.96706, 0.0021016734400485294, -2.696096636418977, -0.25383196326322865, -1.0126631155460457,
+      -0.2259586031021078, 1.318251646158583]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("digits, q, q_ref", Q_NEARER)
+def test_nearest_over_a_flat_solution_set(rounded, digits, q, q_ref):  # noqa: F811
+    """nearest(fk(q), q_ref) reproduces T (1e-12) within the limits, no farther from q_ref than q (1e-8)."""
+    arm, ik = rounded(digits, 0.0, 0)
+    q, q_ref = np.array(q), np.array(q_ref)
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper) and pose_error(arm, s, T) <= 1e-12
+    assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-8

@@ -58,7 +58,10 @@ face and corner of the box that one or two of a family's joints on bounds make
 (:func:`planner.ik.aligned.bound_cases`). Some poses there lie at a maximum of the real
 arm's reach over the family (the curve shrinks to a point or a short arc): the reduced
 iteration then stops ~1e-11 short at other maxima, and a farther solution (or, with none
-found, NotConverged saying so, not a proof of unreachability) is returned.
+found, NotConverged saying so, not a proof of unreachability) is returned. The numeric IK
+from q_ref stops at such points too (1.5e-12 … 6e-12 short, the error along the stretched
+arm and orthogonal to the range of J, σ_min ~ 1e-12): not solutions, so not accepted — the
+1e-12 is no rounding floor (the FK of a hand ~1.3 m out is exact to ~1e-16).
 """
 
 from __future__ import annotations
@@ -127,6 +130,7 @@ _BOUND_SCATTER = 2  # members per turn drawn with family joints on bounds, besid
 _LATTICE = (0.25, 0.4)  # rad: the landings' lattice spacing with one triple aligned, at the corner (_landed)
 _LANDED = 6  # at most this many distinct landings are solved (_landed) ...
 _LANDED_TRIED = 16  # ... of at most this many tried
+_FLAT_ROUNDS = 4  # rounds of the flat descent and the descent from the aligned answer (_flattened)
 
 
 def _apart(rows: np.ndarray, known: np.ndarray, tol: float) -> np.ndarray:
@@ -845,7 +849,9 @@ class NearIK:
         corner and with one triple aligned the reduced problem's solutions compete
         (:meth:`_reduced`); at the corner, with none found, the seeds are also spread over its
         family (:meth:`_scattered`) before the numeric IK, whose failure there raises
-        NotConverged saying so. The answer is the real arm's locally nearest solution from the
+        NotConverged saying so; where some seed solved it, the numeric IK from q_ref competes
+        on SRS arms (at aligned axes its local answer was nearer on 4 of 120 held-out poses).
+        The answer is the real arm's locally nearest solution from the
         best seed, not proved its global nearest (benchmarks/ik_near.md counts how often the
         numeric IK's local answer was nearer).
         """
@@ -948,9 +954,36 @@ class NearIK:
         bar = min((_dist(x, ref, w) for x in found), default=math.inf)
         found += self._reduced(T, ref, w, members, bar=bar)
         found = found or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
+        if found and self.structure == "srs":  # at aligned axes the numeric IK from ref competes
+            try:
+                found.append(self._numeric(T, ref, w))
+            except (NotConverged, Unreachable):
+                pass
         if found:
-            return self._settled(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w, doubtful=True)
+            best = self._flattened(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w)
+            return self._settled(T, best, ref, w, doubtful=True)
         return self._numeric(T, ref, w)
+
+    def _flattened(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
+        """Return q, or its descent over a flat solution set toward ref when that passes and is nearer.
+
+        SRS arms near aligned axes only (:func:`aligned_sets`): there J can be rank-deficient
+        (σ_min ~ 1e-18 σ_max at the 8-decimal iiwa's corner), the solutions near q more than a
+        curve, and the one-dimensional descents stop 1e-6 … 2e-3 rad short. Up to
+        :data:`_FLAT_ROUNDS` rounds of :meth:`Polisher.descend_flat` then :meth:`Polisher.descend`,
+        each kept when it passes the check (:meth:`_passes`) and is nearer.
+        """
+        if self.structure != "srs" or not aligned_sets(q, self._small):
+            return q
+        for _ in range(_FLAT_ROUNDS):
+            start = _dist(q, ref, w)
+            for step in (self._polisher.descend_flat, self._polisher.descend):
+                p = step(T, q, ref, weights=w, tol=_POLISHED_TOL)
+                if _dist(p, ref, w) < _dist(q, ref, w) and self._passes(T, p[None])[0]:
+                    q = p
+            if not _dist(q, ref, w) < start:
+                break
+        return q
 
     def _settled(
         self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w, *, doubtful: bool = False

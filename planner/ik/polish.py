@@ -37,6 +37,9 @@ is a seed, refined here on the arm's own kinematics. Notation as in
   has its sign (−g along the arc's inward direction points out of it). Superlinear where
   the descent, a projected gradient, converges linearly and stops ~1e-7 short at such an
   end.
+* :meth:`Polisher.descend_flat` — where J is numerically rank-deficient (singular values
+  below 1e-9 σ_max: the solutions near q a set of dimension > 1), the gradient of the same
+  distance projected onto J's null space, restored by :meth:`finish`.
 * :meth:`Polisher.pose_error` — the check, by the arm's Pinocchio forward kinematics
   (independent of the compiled chain the iterations use): position error ‖Δp‖ [m] and the
   largest rotation-matrix entry error (max |ΔR|), the larger of the two.
@@ -70,6 +73,7 @@ _SETTLE_ITERS = 12  # most secant / end steps of settle
 _SETTLE_CUTS = 8  # settle's step is cut to a quarter this many times before it stops
 _SETTLE_GAIN = 2e-13  # settle stops where Newton's step would bring q_ref nearer by < half this [rad]
 _SINGULAR_RATIO = 1e-12  # σ_min / σ_max of J below which settle leaves q as it is
+_FLAT_RANK = 1e-9  # relative: J's singular values below this times the largest span descend_flat's null space
 
 
 class Polisher:
@@ -200,6 +204,51 @@ class Polisher:
         if w is None or np.all(w == w[0]) and w[0] > 0:
             return search.nearest(q, np.asarray(q_ref, dtype=float), tol=tol, max_iter=_DESCENT_ITERS)
         return _weighted_descent(search, q, np.asarray(q_ref, dtype=float), w, self.lower, self.upper, tol)
+
+    def descend_flat(
+        self, T: np.ndarray, q: np.ndarray, q_ref: np.ndarray, *, weights=None, tol: float
+    ) -> np.ndarray:
+        """Descend from the solution q toward q_ref where the solutions of T are more than a curve.
+
+        At a singular pose (the iiwa's aligned corner, σ_min(J) ~ 1e-18 … 1e-12 σ_max) the
+        solutions near q form a set of dimension n − r > 1 (r the numerical rank of J:
+        singular values above :data:`_FLAT_RANK` σ_max), along which :meth:`descend`'s
+        one-dimensional steps creep (1e-6 per call). Each step here is the projected
+        gradient δ = −N Nᵀ W (q − q_ref) (N the null basis of J over the joints not pushed out
+        of a bound by it; ‖δ‖_∞ ≤ :data:`_RADIUS`), restored by :meth:`finish` with the other
+        joints held, and kept when the restored point reaches ‖e‖ ≤ ``tol`` nearer q_ref (δ
+        quartered up to :data:`_SETTLE_CUTS` times otherwise). Returns that solution (q itself,
+        clipped, when no step is kept); at most :data:`_DESCENT_ITERS` steps.
+        """
+        q = np.clip(np.array(q, dtype=float), self.lower, self.upper)
+        r = np.asarray(q_ref, dtype=float)
+        w = np.ones(q.shape[0]) if weights is None else np.asarray(weights, dtype=float)
+        search = self._search(T)
+
+        def dist(x):
+            return float(w @ (x - r) ** 2)
+
+        best = dist(q)
+        for _ in range(_DESCENT_ITERS):
+            g = w * (q - r)
+            free = ~(((q <= self.lower) & (g > 0.0)) | ((q >= self.upper) & (g < 0.0)))
+            _, J = search.error_jacobian(q)
+            _, sv, Vt = np.linalg.svd(J[:, free])
+            N = Vt[int((sv > _FLAT_RANK * sv[0]).sum()) :].T
+            step = np.zeros(q.shape[0])
+            step[free] = -(N @ (N.T @ g[free]))
+            if not np.abs(step).max() > _STEP_TINY:
+                break
+            step *= min(1.0, _RADIUS / float(np.abs(step).max()))
+            for _ in range(_SETTLE_CUTS):
+                x, err = self.finish(T, np.clip(q + step, self.lower, self.upper), held=~free)
+                if err <= tol and dist(x) < best:
+                    break
+                step *= 0.25
+            else:
+                break
+            q, best = x, dist(x)
+        return q
 
     def settle(
         self, T: np.ndarray, q: np.ndarray, q_ref: np.ndarray, *, weights=None, tol: float
