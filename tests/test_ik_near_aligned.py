@@ -492,3 +492,42 @@ def test_nearest_over_a_flat_solution_set(rounded, digits, q, q_ref):  # noqa: F
     s = ik.nearest(T, q_ref)
     assert np.all(s >= arm.lower) and np.all(s <= arm.upper) and pose_error(arm, s, T) <= 1e-12
     assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-8
+
+
+def against_numeric_check(rounded, case):  # noqa: F811
+    """nearest(fk(q), q_ref) is no farther (1e-8) than q, nor than the numeric IK's verified answer.
+
+    The numeric IK's answer from q_ref, descended, counts where it reproduces T to 1e-12 within
+    the limits (at aligned axes it can stop 1e-12 … 1e-11 short: test_the_numeric_ik_stops_short_of_the_pose).
+    """
+    digits, scale, seed, u, small, edge, u_ref, noise = case
+    arm, ik = rounded(digits, scale, seed)
+    q, q_ref = configurations(arm, u, small, edge, u_ref, noise)
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper) and pose_error(arm, s, T) <= 1e-12
+    known = [float(np.linalg.norm(q - q_ref))]
+    try:
+        y = ik._polisher.descend(T, pl.ik.solve_numeric(arm, T, q_ref, closed_form=False), q_ref, tol=1e-13)
+    except pl.errors.PlannerError:
+        y = None
+    if y is not None and pose_error(arm, y, T) <= 1e-12 and np.all(y >= arm.lower) and np.all(y <= arm.upper):
+        known.append(float(np.linalg.norm(y - q_ref)))
+    assert np.linalg.norm(s - q_ref) <= min(known) + 1e-8, (q.tolist(), q_ref.tolist())
+
+
+#: pybullet's iiwa with 8 and 6 decimals, no offset (the held-out run's arms)
+ROUNDED_ONLY = [(8, 0.0, 0), (6, 0.0, 0)]
+
+
+@FAST
+@given(case=aligned_poses(ROUNDED_ONLY))
+def test_nearest_against_the_numeric_ik(rounded, case):  # noqa: F811
+    against_numeric_check(rounded, case)
+
+
+@pytest.mark.slow
+@SLOW
+@given(case=aligned_poses(ROUNDED_ONLY))
+def test_nearest_against_the_numeric_ik_many(rounded, case):  # noqa: F811
+    against_numeric_check(rounded, case)
