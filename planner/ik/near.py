@@ -875,7 +875,9 @@ class NearIK:
                     seed = None
         # the widened ideal arm's nearest: where it lies beyond a limit (clipped, so not the ideal
         # arm's), the real arm's counterpart can be inside it (a joint on its limit) and nearer
-        wide_seed = self._wide_nearest(T, ref, w, options)
+        wide_seed = None
+        if seed is None or self._to_bounds(ref, w) < _dist(seed, ref, w):
+            wide_seed = self._wide_nearest(T, ref, w, options, beyond=seed is not None)
         firsts = [x for x in (seed, wide_seed) if x is not None]
         if len(firsts) == 2 and np.abs(firsts[1] - firsts[0]).max() <= _SAME:
             firsts = firsts[:1]
@@ -1272,15 +1274,33 @@ class NearIK:
                 self._wide.append(None)
         return self._wide[0]
 
-    def _wide_nearest(self, T: np.ndarray, ref: np.ndarray, w, options) -> np.ndarray | None:
-        """Return the widened ideal arm's nearest to ref, clipped into the limits, or None."""
+    def _to_bounds(self, ref: np.ndarray, w) -> float:
+        """Return min_j w_j g_j², g_j ref's distance to the nearer bound of joint j [rad²].
+
+        A configuration beyond a limit is at least this far from ref (in the distance of
+        :meth:`nearest`): the widened ideal arm's nearest beyond a limit cannot beat a seed
+        nearer than this.
+        """
+        gap = np.maximum(np.minimum(ref - self.lower, self.upper - ref), 0.0) ** 2  # (0 beyond a limit)
+        return float(gap.min() if w is None else (w * gap).min())
+
+    def _wide_nearest(
+        self, T: np.ndarray, ref: np.ndarray, w, options, *, beyond: bool = False
+    ) -> np.ndarray | None:
+        """Return the widened ideal arm's nearest to ref, clipped into the limits, or None.
+
+        With ``beyond``, None also where it lies within the limits (then it is the ideal arm's).
+        """
         wide = self._widened()
         if wide is None:
             return None
         try:
-            return np.clip(wide.nearest(T, ref, weights=w, **options), self.lower, self.upper)
+            q = wide.nearest(T, ref, weights=w, **options)
         except (Unreachable, SolverError):
             return None
+        if beyond and np.all(q >= self.lower) and np.all(q <= self.upper):
+            return None
+        return np.clip(q, self.lower, self.upper)
 
     def _grid(self) -> np.ndarray:
         """Return the redundancy parameter's grid of the fallback seeds (:data:`_GRID` values).
