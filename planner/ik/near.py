@@ -58,7 +58,10 @@ face and corner of the box that one or two of a family's joints on bounds make
 (:func:`planner.ik.aligned.bound_cases`). Some poses there lie at a maximum of the real
 arm's reach over the family (the curve shrinks to a point or a short arc): the reduced
 iteration then stops ~1e-11 short at other maxima, and a farther solution (or, with none
-found, NotConverged saying so, not a proof of unreachability) is returned.
+found, NotConverged saying so, not a proof of unreachability) is returned. The numeric IK
+from q_ref stops at such points too (1.5e-12 … 6e-12 short, the error along the stretched
+arm and orthogonal to the range of J, σ_min ~ 1e-12): not solutions, so not accepted — the
+1e-12 is no rounding floor (the FK of a hand ~1.3 m out is exact to ~1e-16).
 """
 
 from __future__ import annotations
@@ -108,7 +111,9 @@ _FOLD_GAIN = 100.0  # ... or this times the deviation, for the rows of a fold (_
 _FEASIBLE_REACH = 1e-6  # rad: with no ideal row at or beside t, the nearest feasible t this far ...
 _FEASIBLE_GAIN = 1000.0  # ... or this times the deviation seeds solve (_nearest_feasible)
 _FOLD_SAME = 1e-4  # rad: a row beside t this close to one at t is that one
-_SPLIT_SLACK = 1e-6  # rad: a re-split's q1 + q3 this far from the row's (clipped into both ranges)
+_SPLIT_SLACK = 1e-6  # rad: a re-split's q_a + q_b this far from the row's (clipped into both ranges)
+_PANDA_PAIRS = ((0, 1, 2), (2, 3, 4))  # (a, m, b): the Panda's axes a and b coincide where q_m = 0
+_SPLITS_TRIED = 12  # at most this many splits of an aligned pair finished for nearest (_split_roots)
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
 _PIN = 0.3  # rad: an aligned-corner seed's odd joints this near a limit are also tried on it (_pinned)
@@ -125,6 +130,7 @@ _BOUND_SCATTER = 2  # members per turn drawn with family joints on bounds, besid
 _LATTICE = (0.25, 0.4)  # rad: the landings' lattice spacing with one triple aligned, at the corner (_landed)
 _LANDED = 6  # at most this many distinct landings are solved (_landed) ...
 _LANDED_TRIED = 16  # ... of at most this many tried
+_FLAT_ROUNDS = 4  # rounds of the flat descent and the descent from the aligned answer (_flattened)
 
 
 def _apart(rows: np.ndarray, known: np.ndarray, tol: float) -> np.ndarray:
@@ -523,7 +529,7 @@ class NearIK:
         q2 within ~1e-7 of 0 on an arm 1e-8 off its structure: σ_min(J) ~ |q2|) Newton's
         damping λ ≥ 1e-12 shrinks the step along the near-null direction by σ²/(σ² + λ) and the
         polish stops at ‖e‖ ~ 1e-9, though a solution lies one undamped step away. Where that
-        fails too at the Panda's shoulder, the row re-split (:meth:`_resplit`).
+        fails too at the Panda's shoulder (or q4 = 0), the row re-split (:meth:`_resplit`).
         """
         held = self._hold if hold else None
         p, err = self._polisher.polish(T, q, hold=held)
@@ -539,35 +545,76 @@ class NearIK:
         return (p, False) if root is None else (root, True)
 
     def _resplit(self, T: np.ndarray, q: np.ndarray, mask: np.ndarray | None) -> np.ndarray | None:
-        """Return the Panda row q (7,) at its shoulder singularity re-split and finished, or None.
+        """Return the Panda row q (7,) at an aligned pair re-split and finished, or None.
 
-        With q2 within :data:`_ALIGNED_BAND` of 0 the ideal arm fixes only σ = q1 + q3 there
-        (modulo 2π: it returns one of σ, σ ± 2π); the real arm, its axes 1 and 3 off by δ,
-        isolated splits, where the error ~ δ |sin(q1 − q1*)| along the splits is too flat for
-        Gauss–Newton to cross. The splits (q1, σ' − q1) for σ' in {σ, σ ± 2π} and q1 on a grid
-        of :data:`_GRID` values over its range and where q1 or q3 is on a limit (clipped into
-        both ranges; nearest q's q1 first) are finished, q7 held: the first that passes. (With
-        6-decimal constants, δ = 6.5e-7, the circle breaks into several roots, e.g. 0.2 rad
-        apart: this finds one of them, not all.)
+        The splits of :meth:`_splits`, nearest q's first, finished with the joints of ``mask``
+        held (None: none): the first that passes. (With 6-decimal constants, δ = 6.5e-7, the
+        circle breaks into several roots, e.g. 0.2 rad apart: this finds one of them, not all;
+        :meth:`_split_roots` finds those it can.)
         """
-        if self.structure != "panda" or mask is None or abs(math.sin(q[1])) > _ALIGNED_BAND:
-            return None
-        lo, hi = self.lower, self.upper
-        splits = []
-        for total in q[0] + q[2] + np.array([0.0, -2.0 * math.pi, 2.0 * math.pi]):
-            firsts = np.concatenate([np.linspace(lo[0], hi[0], _GRID), [total - hi[2], total - lo[2]]])
-            for first in firsts:
-                q1 = min(max(first, lo[0]), hi[0])
-                q3 = min(max(total - q1, lo[2]), hi[2])
-                if abs(q1 + q3 - total) <= _SPLIT_SLACK:  # (a sum at the corner of both limits: clipped)
-                    splits.append((abs(q1 - q[0]) + abs(total - q[0] - q[2]), q1, q3))
-        for _gap, q1, q3 in sorted(splits):
-            x = q.copy()
-            x[0], x[2] = q1, q3
+        for x in self._splits(q):
             p, _ = self._polisher.finish(T, x, held=mask)
             if self._passes(T, p[None])[0]:
                 return p
         return None
+
+    def _splits(self, q: np.ndarray) -> list[np.ndarray]:
+        """Return q (7,) with the sum of each aligned Panda pair near q's re-split, nearest q's first.
+
+        With q2 within :data:`_ALIGNED_BAND` of 0 axes 1 and 3 coincide, with q4 there axes 3
+        and 5 (a₄ = −a₅ = 0.0825 m: pybullet's Panda, whose q4 upper limit is 0): the ideal arm
+        fixes only the pair's sum σ = q_a + q_b (modulo 2π: it returns one of σ, σ ± 2π);
+        the real arm, its axes off by δ, isolated splits, where the error ~ δ |sin(q_a − q_a*)|
+        along the splits is too flat for Gauss–Newton to cross. For each such pair
+        (:data:`_PANDA_PAIRS`) the splits (q_a, σ' − q_a) for σ' in {σ, σ ± 2π} and q_a on a
+        grid of :data:`_GRID` values over its range and where q_a or q_b is on a limit
+        (clipped into both ranges). Empty for the other structures and away from such pairs.
+        """
+        if self.structure != "panda":
+            return []
+        lo, hi = self.lower, self.upper
+        out = []
+        for a, mid, b in _PANDA_PAIRS:
+            if abs(math.sin(q[mid])) > _ALIGNED_BAND:
+                continue
+            splits = []
+            for total in q[a] + q[b] + np.array([0.0, -2.0 * math.pi, 2.0 * math.pi]):
+                firsts = np.concatenate([np.linspace(lo[a], hi[a], _GRID), [total - hi[b], total - lo[b]]])
+                for first in firsts:
+                    qa = min(max(first, lo[a]), hi[a])
+                    qb = min(max(total - qa, lo[b]), hi[b])
+                    if abs(qa + qb - total) <= _SPLIT_SLACK:  # (a sum at the corner of both limits: clipped)
+                        splits.append((abs(qa - q[a]) + abs(total - q[a] - q[b]), qa, qb))
+            for _gap, qa, qb in sorted(splits):
+                x = q.copy()
+                x[a], x[b] = qa, qb
+                out.append(x)
+        return out
+
+    def _split_roots(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> list[np.ndarray]:
+        """Return the solutions finished from every split of q (:meth:`_splits`), descended toward ref.
+
+        The real Panda's roots at an aligned pair are isolated points of the ideal arm's circle
+        of splits, several of them (6 decimals: ~0.2 rad apart); the nearest to ref need not be
+        the one the ideal arm's nearest polishes onto (on the 6-decimal Panda at q2 = 0 with q4
+        on its limit that one was 9e-3 farther, 0.11 with 8 decimals). The splits nearest ref
+        first, at most :data:`_SPLITS_TRIED` finished (each ~1 ms), until :data:`_STARTS`
+        distinct roots (farther than :data:`_FOLD_SAME` from those before) are found; each is
+        descended: those that pass the check.
+        """
+        roots: list[np.ndarray] = []
+        for x in sorted(self._splits(q), key=lambda x: _dist(x, ref, w))[:_SPLITS_TRIED]:
+            p, err = self._polisher.finish(T, x)
+            if err <= _POLISHED_TOL and all(np.abs(p - r).max() > _FOLD_SAME for r in roots):
+                roots.append(p)
+                if len(roots) >= _STARTS:
+                    break
+        out = []
+        for p in roots:
+            p = self._polisher.descend(T, p, ref, weights=w, tol=0.1 * POSE_TOL)
+            if self._passes(T, p[None])[0]:
+                out.append(p)
+        return out
 
     def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights) -> np.ndarray:
         """Return the numeric IK's answer from q_ref, polished and checked.
@@ -785,7 +832,9 @@ class NearIK:
         """Return the solution (7,) nearest to q_ref in Σ w_j (θ_j − r_j)² (weights w ≥ 0, default 1).
 
         The ideal arm's global nearest (``options`` as its solver takes them, e.g. ``margin``)
-        polished on the arm, then the descent along the arm's own solutions to the locally
+        and the widened ideal arm's (:meth:`_widened`: beyond a limit, clipped) polished on the
+        arm, at the Panda's aligned pairs (q2 or q4 at 0) also the real roots of their splits
+        (:meth:`_split_roots`), then the descent along the arm's own solutions to the locally
         nearest one (:meth:`planner.ik.polish.Polisher.descend`), against the local solve from
         q_ref (near a limit the ideal arm's nearest can lie in another region than the arm's:
         the nearer of the two is returned). Where that fails the check
@@ -800,7 +849,9 @@ class NearIK:
         corner and with one triple aligned the reduced problem's solutions compete
         (:meth:`_reduced`); at the corner, with none found, the seeds are also spread over its
         family (:meth:`_scattered`) before the numeric IK, whose failure there raises
-        NotConverged saying so. The answer is the real arm's locally nearest solution from the
+        NotConverged saying so; where some seed solved it, the numeric IK from q_ref competes
+        on SRS arms (at aligned axes its local answer was nearer on 4 of 120 held-out poses).
+        The answer is the real arm's locally nearest solution from the
         best seed, not proved its global nearest (benchmarks/ik_near.md counts how often the
         numeric IK's local answer was nearer).
         """
@@ -822,9 +873,19 @@ class NearIK:
                     seed = self.ideal.nearest(pulled, ref, weights=w, **options)
                 except (Unreachable, SolverError):
                     seed = None
-        if seed is None:  # none within the ideal arm's limits: the nearest of its widened ranges
-            seed = self._wide_nearest(T, ref, w, options)
-        best = None if seed is None else self._refine(T, seed, ref, w)
+        # the widened ideal arm's nearest: where it lies beyond a limit (clipped, so not the ideal
+        # arm's), the real arm's counterpart can be inside it (a joint on its limit) and nearer
+        wide_seed = None
+        if seed is None or self._to_bounds(ref, w) < _dist(seed, ref, w):
+            wide_seed = self._wide_nearest(T, ref, w, options, beyond=seed is not None)
+        firsts = [x for x in (seed, wide_seed) if x is not None]
+        if len(firsts) == 2 and np.abs(firsts[1] - firsts[0]).max() <= _SAME:
+            firsts = firsts[:1]
+        seed = firsts[0] if firsts else None
+        found = [x for x in (self._refine(T, x, ref, w) for x in firsts) if x is not None]
+        for x in firsts:  # the Panda at an aligned pair: the real arm's roots of x's splits
+            found += self._split_roots(T, x, ref, w)
+        best = min(found, key=lambda x: _dist(x, ref, w)) if found else None
         if best is not None and not self._doubtful(T, best):
             # near a limit the ideal arm's nearest can lie in another region than the arm's:
             # the local solve from q_ref competes
@@ -835,7 +896,7 @@ class NearIK:
         # the other seeds: the ideal arm's solutions on a grid of its redundancy parameter and at
         # its intervals' ends and middles (near the stretched elbow also at the poses of other
         # elbow angles), the nearest polished, the nearest of those descended
-        found = [] if best is None else [best]
+        found = [] if best is None else [best]  # (best: the nearest of the seeds' solutions)
         grid = self._grid()
         rows: list[np.ndarray] = []
         branches: list[np.ndarray] = []
@@ -895,9 +956,36 @@ class NearIK:
         bar = min((_dist(x, ref, w) for x in found), default=math.inf)
         found += self._reduced(T, ref, w, members, bar=bar)
         found = found or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
+        if found and self.structure == "srs":  # at aligned axes the numeric IK from ref competes
+            try:
+                found.append(self._numeric(T, ref, w))
+            except (NotConverged, Unreachable):
+                pass
         if found:
-            return self._settled(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w, doubtful=True)
+            best = self._flattened(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w)
+            return self._settled(T, best, ref, w, doubtful=True)
         return self._numeric(T, ref, w)
+
+    def _flattened(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
+        """Return q, or its descent over a flat solution set toward ref when that passes and is nearer.
+
+        SRS arms near aligned axes only (:func:`aligned_sets`): there J can be rank-deficient
+        (σ_min ~ 1e-18 σ_max at the 8-decimal iiwa's corner), the solutions near q more than a
+        curve, and the one-dimensional descents stop 1e-6 … 2e-3 rad short. Up to
+        :data:`_FLAT_ROUNDS` rounds of :meth:`Polisher.descend_flat` then :meth:`Polisher.descend`,
+        each kept when it passes the check (:meth:`_passes`) and is nearer.
+        """
+        if self.structure != "srs" or not aligned_sets(q, self._small):
+            return q
+        for _ in range(_FLAT_ROUNDS):
+            start = _dist(q, ref, w)
+            for step in (self._polisher.descend_flat, self._polisher.descend):
+                p = step(T, q, ref, weights=w, tol=_POLISHED_TOL)
+                if _dist(p, ref, w) < _dist(q, ref, w) and self._passes(T, p[None])[0]:
+                    q = p
+            if not _dist(q, ref, w) < start:
+                break
+        return q
 
     def _settled(
         self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w, *, doubtful: bool = False
@@ -1186,15 +1274,33 @@ class NearIK:
                 self._wide.append(None)
         return self._wide[0]
 
-    def _wide_nearest(self, T: np.ndarray, ref: np.ndarray, w, options) -> np.ndarray | None:
-        """Return the widened ideal arm's nearest to ref, clipped into the limits, or None."""
+    def _to_bounds(self, ref: np.ndarray, w) -> float:
+        """Return min_j w_j g_j², g_j ref's distance to the nearer bound of joint j [rad²].
+
+        A configuration beyond a limit is at least this far from ref (in the distance of
+        :meth:`nearest`): the widened ideal arm's nearest beyond a limit cannot beat a seed
+        nearer than this.
+        """
+        gap = np.maximum(np.minimum(ref - self.lower, self.upper - ref), 0.0) ** 2  # (0 beyond a limit)
+        return float(gap.min() if w is None else (w * gap).min())
+
+    def _wide_nearest(
+        self, T: np.ndarray, ref: np.ndarray, w, options, *, beyond: bool = False
+    ) -> np.ndarray | None:
+        """Return the widened ideal arm's nearest to ref, clipped into the limits, or None.
+
+        With ``beyond``, None also where it lies within the limits (then it is the ideal arm's).
+        """
         wide = self._widened()
         if wide is None:
             return None
         try:
-            return np.clip(wide.nearest(T, ref, weights=w, **options), self.lower, self.upper)
+            q = wide.nearest(T, ref, weights=w, **options)
         except (Unreachable, SolverError):
             return None
+        if beyond and np.all(q >= self.lower) and np.all(q <= self.upper):
+            return None
+        return np.clip(q, self.lower, self.upper)
 
     def _grid(self) -> np.ndarray:
         """Return the redundancy parameter's grid of the fallback seeds (:data:`_GRID` values).
@@ -1226,11 +1332,24 @@ class NearIK:
     def _refine(self, T: np.ndarray, seed: np.ndarray, ref: np.ndarray, w) -> np.ndarray | None:
         """Return the seed polished (the parameter held, else free) and descended toward ref, or None.
 
-        None when the result fails the check (:meth:`_passes`).
+        None when the result fails the check (:meth:`_passes`). Where the polish stalls, undamped
+        Gauss–Newton from the seed itself, then with its joints on a limit held, then (the
+        Panda) re-split (:meth:`_resplit`): at q2 = 0 with q4 on its limit, 6 decimals, Newton
+        from the widened ideal arm's seed stops at 3e-10 where Gauss–Newton from the seed
+        reaches the pose, and from the ideal arm's at 5e-12 where only another split of
+        q1 + q3 does (q7 free: at the seed's own q7 the real arm has no solution).
         """
         p, err = self._polish(T, seed)
-        if err > _POLISHED_TOL:
-            return None
+        on_limit = (seed == self.lower) | (seed == self.upper)
+        for held in (None, on_limit) if on_limit.any() else (None,):
+            if err <= _POLISHED_TOL:
+                break
+            p, err = min((p, err), self._polisher.finish(T, seed, held=held), key=lambda c: c[1])
+        if err > _POLISHED_TOL:  # the Panda at an aligned pair: the seed re-split, every joint free
+            root = self._resplit(T, seed, None)
+            if root is None:
+                return None
+            p, err = root, float(self._polisher.pose_error(T, root[None])[0])
         p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
         return p if self._passes(T, p[None])[0] else None
 
