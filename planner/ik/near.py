@@ -862,22 +862,28 @@ class NearIK:
         if w is not None and np.any(w < 0):
             raise InvalidInput(f"weights must be ≥ 0, got {w.tolist()}")
         target = T
-        try:
-            seed = self.ideal.nearest(T, ref, weights=w, **options)
-        except (Unreachable, SolverError):
-            pulled = self._within_reach(T)
-            seed = None
-            if pulled is not None:
-                target = pulled
-                try:
-                    seed = self.ideal.nearest(pulled, ref, weights=w, **options)
-                except (Unreachable, SolverError):
-                    seed = None
         # the widened ideal arm's nearest: where it lies beyond a limit (clipped, so not the ideal
-        # arm's), the real arm's counterpart can be inside it (a joint on its limit) and nearer
-        wide_seed = None
-        if seed is None or self._to_bounds(ref, w) < _dist(seed, ref, w):
-            wide_seed = self._wide_nearest(T, ref, w, options, beyond=seed is not None)
+        # arm's), the real arm's counterpart can be inside it (a joint on its limit) and nearer;
+        # where it lies within the limits it is the ideal arm's nearest too (the ideal arm's
+        # solutions are the widened arm's within the limits), and one closed form serves both
+        # (without options: a margin or collision bodies would differ between the two arms)
+        wide = None if options else self._widened()
+        q_wide = None
+        if wide is not None:
+            try:
+                q_wide = wide.nearest(T, ref, weights=w)
+            except (Unreachable, SolverError):
+                q_wide = None
+        if q_wide is not None and np.all(q_wide >= self.lower) and np.all(q_wide <= self.upper):
+            seed, wide_seed = q_wide, None
+        else:
+            seed, target = self._ideal_nearest(T, ref, w, options)
+            wide_seed = None
+            if seed is None or self._to_bounds(ref, w) < _dist(seed, ref, w):
+                if wide is None:
+                    wide_seed = self._wide_nearest(T, ref, w, options, beyond=seed is not None)
+                elif q_wide is not None:  # beyond a limit
+                    wide_seed = np.clip(q_wide, self.lower, self.upper)
         firsts = [x for x in (seed, wide_seed) if x is not None]
         if len(firsts) == 2 and np.abs(firsts[1] - firsts[0]).max() <= _SAME:
             firsts = firsts[:1]
@@ -1273,6 +1279,25 @@ class NearIK:
             except InvalidInput:
                 self._wide.append(None)
         return self._wide[0]
+
+    def _ideal_nearest(
+        self, T: np.ndarray, ref: np.ndarray, w, options
+    ) -> tuple[np.ndarray | None, np.ndarray]:
+        """Return (the ideal arm's nearest to ref or None, the pose it solved).
+
+        Where the ideal arm has no solution of T (near its reach), of T moved just within it
+        (:meth:`_within_reach`), else None with T.
+        """
+        try:
+            return self.ideal.nearest(T, ref, weights=w, **options), T
+        except (Unreachable, SolverError):
+            pulled = self._within_reach(T)
+        if pulled is None:
+            return None, T
+        try:
+            return self.ideal.nearest(pulled, ref, weights=w, **options), pulled
+        except (Unreachable, SolverError):
+            return None, pulled
 
     def _to_bounds(self, ref: np.ndarray, w) -> float:
         """Return min_j w_j g_j², g_j ref's distance to the nearer bound of joint j [rad²].
