@@ -144,7 +144,8 @@ def main() -> None:
         f"{counts['success']}/{n}; pose ≤ 1e-12 by this arm's Pinocchio FK: {counts['pose']}/{n} "
         f"(worst {worst_err:.2e}); in limits: {counts['limits']}/{n}; no farther from q_ref than q "
         f"(+1e-9): {counts['no_farther']}/{n} (worst {worst_farther:.1e} rad farther)",
-        f"- answers that came from the numeric fallback (the ideal arm had none, or its polish failed): "
+        f"- calls that ran the numeric IK (a fallback where no seed passed, or competing where the answer "
+        f"was doubtful: near a singular configuration or the stretched elbow): "
         f"{fallbacks['numeric']}",
         f"- the seeds ({residual_a.size} poses): the ideal arm's nearest misses the pose on this arm by "
         f"{np.median(residual_a):.2e} median, {residual_a.max():.2e} at most (position m / rotation entry); "
