@@ -416,14 +416,20 @@ NUMERIC_NEARER = [
 ]  # fmt: skip
 
 
-@pytest.mark.parametrize("digits, q, q_ref", NUMERIC_NEARER)
-def test_nearest_no_farther_than_the_numeric_ik(rounded, digits, q, q_ref):  # noqa: F811
-    """nearest(fk(q), q_ref) is no farther (1e-8) than the numeric IK's verified answer from q_ref."""
+def _checked_nearest(rounded, digits, q, q_ref):  # noqa: F811
+    """(arm, ik, T, s, q, q_ref): s = nearest(fk(q), q_ref) on the rounded iiwa, in the limits, on T."""
     arm, ik = rounded(digits, 0.0, 0)
     q, q_ref = np.array(q), np.array(q_ref)
     T = arm.fk(q)
     s = ik.nearest(T, q_ref)
     assert np.all(s >= arm.lower) and np.all(s <= arm.upper) and pose_error(arm, s, T) <= 1e-12
+    return arm, ik, T, s, q, q_ref
+
+
+@pytest.mark.parametrize("digits, q, q_ref", NUMERIC_NEARER)
+def test_nearest_no_farther_than_the_numeric_ik(rounded, digits, q, q_ref):  # noqa: F811
+    """nearest(fk(q), q_ref) is no farther (1e-8) than the numeric IK's verified answer from q_ref."""
+    arm, ik, T, s, q, q_ref = _checked_nearest(rounded, digits, q, q_ref)
     y = pl.ik.solve_numeric(arm, T, q_ref, closed_form=False)
     y = ik._polisher.descend(T, y, q_ref, tol=1e-13)
     assert pose_error(arm, y, T) <= 1e-12 and np.all(y >= arm.lower) and np.all(y <= arm.upper)
@@ -486,11 +492,7 @@ Q_NEARER = [
 @pytest.mark.parametrize("digits, q, q_ref", Q_NEARER)
 def test_nearest_over_a_flat_solution_set(rounded, digits, q, q_ref):  # noqa: F811
     """nearest(fk(q), q_ref) reproduces T (1e-12) within the limits, no farther from q_ref than q (1e-8)."""
-    arm, ik = rounded(digits, 0.0, 0)
-    q, q_ref = np.array(q), np.array(q_ref)
-    T = arm.fk(q)
-    s = ik.nearest(T, q_ref)
-    assert np.all(s >= arm.lower) and np.all(s <= arm.upper) and pose_error(arm, s, T) <= 1e-12
+    _, _, _, s, q, q_ref = _checked_nearest(rounded, digits, q, q_ref)
     assert np.linalg.norm(s - q_ref) <= np.linalg.norm(q - q_ref) + 1e-8
 
 
