@@ -133,11 +133,10 @@ def test_the_working_set_keeps_the_schur_complement_of_its_rows(seed, m_s, chang
             held = {(p, j) for p, j, _ in bounds.active}
             free = [c for c in candidates if c not in held and not bounds.determined(*c)]  # as the QP picks
             p, j = free[change % len(free)]
-            bounds.active.append((p, j, -1))
-            work.add(p, j)
+            work.add((p, j, -1))
         elif -1 - change < len(bounds.active):
-            del bounds.active[-1 - change]
             work.remove(-1 - change)
+    np.testing.assert_array_equal(work.unheld, bounds.unheld())  # the mask kept with the set
     rows = []
     for p, j, _ in bounds.active:  # b_pj = Σ_a coef_a c_{k+a, j} over the variable control points
         row = np.zeros(P * n)

@@ -1397,7 +1397,6 @@ def _qp_step(
     work = _WorkingSet(pb, factor, A_via, A_s, H_time)
     V = bounds.values(C)  # the points at C, fixed within the QP (as H⁻¹∇f)
     y_grad = _solve(factor, grad)
-    unheld = bounds.unheld()  # kept with the working set
 
     def minimizer() -> tuple:
         """Return the working set's equality QP solved: (KKT system, d_c, d_s, λ)."""
@@ -1406,16 +1405,13 @@ def _qp_step(
 
     kkt, d_c, d_s, lam = minimizer()
     if _wrong_sign(pb, lam, grad) is not None:  # not a dual feasible start: the via rows alone
-        for p, j, _ in bounds.active:
-            unheld[p, j] = True
-        bounds.active = []
         work.clear()
         kkt, d_c, d_s, lam = minimizer()
     entering: tuple[int, int, int] | None = None  # the bound entering
     for _ in range(_QP_ITER):
         W = V + bounds.coefficient_matrix @ d_c.reshape(spline.P, n)  # the points at C + d
         if entering is None:  # the most violated bound (not one the working set determines)
-            excess = np.where(unheld, np.maximum(W - bounds.hi, bounds.lo - W), -np.inf)
+            excess = np.where(work.unheld, np.maximum(W - bounds.hi, bounds.lo - W), -np.inf)
             while True:
                 p, j = divmod(int(np.argmax(excess)), n)
                 if excess[p, j] <= _BEYOND:
@@ -1444,14 +1440,10 @@ def _qp_step(
             return None
         d_c, d_s, lam = d_c + t * z_c, d_s + t * z_s, lam + t * r
         if t_primal <= t_dual:  # the bound holds: it joins the set
-            bounds.active.append(entering)
-            unheld[p, j] = False
-            work.add(p, j)
+            work.add(entering)
             entering = None
             kkt, d_c, d_s, lam = minimizer()
         else:  # a working bound's multiplier reached 0: it leaves; the same bound goes on entering
-            gone = bounds.active.pop(leaving)
-            unheld[gone[0], gone[1]] = True
             work.remove(leaving)
             lam = np.delete(lam, m_via + leaving)
             kkt = work.system()
@@ -1609,6 +1601,8 @@ class _WorkingSet:
     every change (30–290 changes a run in the benchmark's hand-position cases): now the
     products with one row (the QPs of given seed 4's 40 steps: 100 → 74 ms CPU, with the
     direct LAPACK calls of :class:`_Kkt`). H⁻¹ of each bound's row is kept by (point, joint).
+    It changes ``pb.bounds.active`` with its rows, and keeps the mask of the movable points not
+    held (``unheld``, as :meth:`_Bounds.unheld`) with them.
     """
 
     def __init__(self, pb: _Problem, factor, A_via: np.ndarray, A_s: np.ndarray, H_time):
@@ -1630,6 +1624,7 @@ class _WorkingSet:
             self.A[i], self.XT[i] = bounds.jacobian(*key, n)[0][0], self._solved[key]
         A_all_s = np.vstack([A_s, np.zeros((len(held), self.m_s))])
         self.K = _schur(self.A[: self.m], A_all_s, self.H_cs, self.H_ss, self.XT[: self.m].T, self.Xs)
+        self.unheld = bounds.unheld()
 
     def solved(self, p: int, j: int) -> np.ndarray:
         """Return H⁻¹ of bound (p, j)'s row (kept)."""
@@ -1638,8 +1633,11 @@ class _WorkingSet:
             self._solved[p, j] = _solve(self.factor, row)
         return self._solved[p, j]
 
-    def add(self, p: int, j: int) -> None:
-        """Append bound (p, j)'s row (the caller appends it to the active set)."""
+    def add(self, bound: tuple[int, int, int]) -> None:
+        """Append ``bound`` (point, joint, side) to the active set, and its row."""
+        p, j, _ = bound
+        self.bounds.active.append(bound)
+        self.unheld[p, j] = False
         m, x = self.m, self.solved(p, j)
         self.A[m], self.XT[m] = self.bounds.jacobian(p, j, self.n)[0][0], x
         self.m = m + 1
@@ -1652,7 +1650,9 @@ class _WorkingSet:
         self.K = K
 
     def remove(self, i: int) -> None:
-        """Take out the working bound of index i (the caller deletes it from the active set)."""
+        """Take the working bound of index i out of the active set, and its row."""
+        p, j, _ = self.bounds.active.pop(i)
+        self.unheld[p, j] = True
         row, m = self.m_via + i, self.m
         self.A[row : m - 1], self.XT[row : m - 1] = self.A[row + 1 : m], self.XT[row + 1 : m]
         self.m = m - 1
@@ -1660,7 +1660,10 @@ class _WorkingSet:
         self.K = self.K[np.ix_(keep, keep)]
 
     def clear(self) -> None:
-        """Keep the via rows alone (the caller empties the active set)."""
+        """Empty the active set: the via rows alone."""
+        for p, j, _ in self.bounds.active:
+            self.unheld[p, j] = True
+        self.bounds.active = []
         self.m = self.m_via
         self.K = self.K[: self.m_s + self.m_via, : self.m_s + self.m_via]
 
