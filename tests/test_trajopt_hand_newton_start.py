@@ -27,7 +27,8 @@ def _problem(arm, knots: int, vias, weight: float = 1e-4):
     layout = Layout(arm.n, knots)
     spline = HN.Spline(layout, end_free=True)
     functions = HN._functions(arm, layout.intervals)
-    assert functions is not None  # the compiled derivatives (the cache of the test session)
+    if functions is None:
+        pytest.skip("no compiled interval functions (PLANNER_COMPILE=0 or no compiler)")
     return HN._Problem(arm, spline, Q0, None, tuple(vias), arm.position(QG), weight, functions), spline
 
 
@@ -99,6 +100,8 @@ def test_the_start_lies_on_the_rows_within_the_limits_below_the_joint_cost_start
     """
     from planner.trajopt import min_jerk
 
+    if HN._functions(arm, Layout(arm.n, 50).intervals) is None:
+        pytest.skip("no compiled interval functions (PLANNER_COMPILE=0 or no compiler): no Newton run")
     positions = _via_positions(arm, seed, m=5)
     times = T * np.arange(1, 6) / 6
     vias = [Via.hand(p, t=t if given_times else None) for p, t in zip(positions, times, strict=True)]
