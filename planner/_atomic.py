@@ -20,6 +20,8 @@ import signal
 import tempfile
 import threading
 
+from planner import _stop
+
 try:
     import fcntl
 except ImportError:  # no flock (Windows): no lock is taken, none is ever found free
@@ -61,6 +63,7 @@ def atomic_path(path, suffix: str = ""):
     try:
         yield tmp
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file ordinary permissions
+        _stop.check()  # a stop signal that a library swallowed: the old file stays
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
@@ -404,8 +407,11 @@ class OutputSet:
     def commit(self, entries) -> list[str]:
         """Replace the entries ``entries`` (top-level names) of ``folder`` by the staged ones.
 
-        An entry not staged is removed. Returns the final paths of the staged ones.
+        An entry not staged is removed. Returns the final paths of the staged ones. A stop
+        signal that a library swallowed (:func:`planner._stop.check`) raises KeyboardInterrupt
+        first, before anything moves.
         """
+        _stop.check()
         names = [os.path.basename(inside(self.folder, e)) for e in entries]
         old = tempfile.mkdtemp(prefix=".planner-old-", dir=self.stage)
         with _signals_held(), _directory_held(self.folder):  # one set at a time moves into the folder

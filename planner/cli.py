@@ -52,6 +52,7 @@ import warnings
 
 import numpy as np
 
+from planner import _stop
 from planner._entry import STOP_SIGNALS, interrupted_line
 from planner.errors import InvalidInput, PlannerError, ProblemFileError, Unreachable
 
@@ -70,7 +71,11 @@ class Progress:
         self.prefix = ""
 
     def __call__(self, label: str) -> None:
-        """Draw the bar at the current count with ``label`` (the step starting now); count the step."""
+        """Draw the bar at the current count with ``label`` (the step starting now); count the step.
+
+        A stop signal that a library swallowed stops the command here (:func:`planner._stop.check`).
+        """
+        _stop.check()
         if self.enabled:
             frac = min(self.done / self.total, 1.0)
             bar = "#" * int(round(frac * self.width))
@@ -275,6 +280,7 @@ class _SweepBar:
         self.first: int | None = None  # cases done at the first call (already on disk)
 
     def __call__(self, done: int, total: int, failed: int) -> None:
+        _stop.check()  # a stop signal that a library swallowed (planner._stop)
         if not self.enabled:
             return
         if self.first is None:
@@ -738,6 +744,7 @@ class _Interrupts:
     def _handler(self, signum, frame):
         if self.signum is None:
             self.signum = signum
+        _stop.request(signum)  # kept where a library swallows the KeyboardInterrupt (planner._stop)
         if signum != signal.SIGINT:
             signal.raise_signal(signal.SIGINT)
             return
@@ -754,6 +761,7 @@ class _Interrupts:
         return 128 + signum, "", interrupted_line(signum)
 
     def __enter__(self):
+        _stop.clear()
         for signum in STOP_SIGNALS:
             try:
                 self.previous[signum] = signal.signal(signum, self._handler)
@@ -777,6 +785,7 @@ class _Interrupts:
             signal.signal(signum, self._remember)
         for signum, previous in self.previous.items():
             signal.signal(signum, previous)
+        _stop.clear()
         return False
 
 

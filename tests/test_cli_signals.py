@@ -388,3 +388,95 @@ def test_a_signal_as_the_handlers_are_put_back_is_the_commands_interrupt(monkeyp
             original_signal(s, h)
     assert sent == [sig]
     assert outcome == (128 + sig, "", _line(sig))
+
+
+def _swallowed(sig) -> bool:
+    """Send ``sig`` to this process inside a block that swallows the KeyboardInterrupt it raises.
+
+    As CasADi does: a KeyboardInterrupt raised in its Python conversion of a NumPy input
+    (``DM_from_array``, called from C++ during a Function call) makes SWIG try the next
+    overload, and the call returns normally (1,138 of 2,000 signals landing in a call, on
+    CasADi 3.6). Returns whether the interrupt was raised (and swallowed).
+    """
+    try:
+        os.kill(os.getpid(), sig)
+        for _ in range(1000):  # the handler raises at one of these bytecodes
+            time.sleep(0.001)
+    except KeyboardInterrupt:
+        return True
+    return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT], ids=lambda s: s.name)
+@pytest.mark.parametrize("where", ["run", "commit"])
+def test_a_swallowed_interrupt_still_stops_the_command_and_keeps_the_old_set(
+    tmp_path, monkeypatch, capsys, sig, where
+):
+    """A library that swallows the signal's KeyboardInterrupt: the command still stops, the old set stays.
+
+    ``where``: the signal during the problem's run (the next progress step stops it), or as
+    the new set is about to be committed (the commit refuses). Held out (under load): the
+    interrupted-IPOPT test above once found the new set written and exit 143, the SIGTERM
+    having landed in CasADi's input conversion; ``compare`` under SIGHUP likewise.
+    """
+    from planner import _atomic as atomic
+    from planner import _stop, problems
+
+    out = tmp_path / "out"
+    (out / "small").mkdir(parents=True)
+    (out / "small" / "old.csv").write_text("previous run\n")
+    ran = []
+    if where == "run":
+        real_run = problems.run
+
+        def run(*args, **kwargs):
+            ran.append(_swallowed(sig))
+            return real_run(*args, **kwargs)
+
+        monkeypatch.setattr(problems, "run", run)
+    else:
+        real_commit = atomic.OutputSet.commit
+
+        def commit(self, entries):
+            ran.append(_swallowed(sig))
+            return real_commit(self, entries)
+
+        monkeypatch.setattr(atomic.OutputSet, "commit", commit)
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    try:
+        code = main(["run", write(tmp_path, 12), "--out", str(out)])
+    finally:
+        for s, h in saved.items():
+            signal.signal(s, h)
+    captured = capsys.readouterr()
+    assert ran == [True]
+    assert code == 128 + sig and captured.out == ""
+    assert captured.err.strip() == _line(sig)
+    assert sorted(os.listdir(out)) == ["small"]  # no staging folder left
+    assert os.listdir(out / "small") == ["old.csv"]
+    assert (out / "small" / "old.csv").read_text() == "previous run\n"
+    assert _stop.requested() is None  # the record ends with the command
+
+
+def test_a_recorded_stop_refuses_a_file_and_a_set_and_is_cleared(tmp_path):
+    """``planner._stop``: with a stop recorded, neither a file nor a set moves into place."""
+    from planner import _atomic as atomic
+    from planner import _stop
+
+    target = tmp_path / "a.txt"
+    target.write_text("old")
+    _stop.request(signal.SIGTERM)
+    try:
+        with pytest.raises(KeyboardInterrupt), atomic.atomic_path(target) as tmp:
+            open(tmp, "w").write("new")
+        stage = atomic.OutputSet(str(tmp_path))
+        open(stage.path("b.txt"), "w").write("new")
+        with pytest.raises(KeyboardInterrupt):
+            stage.commit(["b.txt"])
+        stage.abort()
+    finally:
+        _stop.clear()
+    assert target.read_text() == "old" and sorted(os.listdir(tmp_path)) == ["a.txt"]
+    with atomic.atomic_path(target) as tmp:  # cleared: files move again
+        open(tmp, "w").write("new")
+    assert target.read_text() == "new"
