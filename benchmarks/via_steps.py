@@ -20,7 +20,9 @@ line search observed. Per step it prints:
   whether it leaves the joint limits (the trust-region step here ignores the bounds the QP
   adds). Dense algebra (329 variables): a diagnostic, not a method.
 
-The last line per case sums it up. Normalized costs (``hand_newton``'s f).
+The last line per case sums it up. Normalized costs (``hand_newton``'s f). With ``--run N``, at
+given times also a dense trust-region run on the exact Hessian without the joint bounds
+(:func:`_trust_region_run`), against Newton's without them from the same start.
 """
 
 from __future__ import annotations
@@ -238,10 +240,89 @@ class _Observer:
         return " | ".join(parts)
 
 
+def _trust_region_run(pb, C: np.ndarray, s: np.ndarray, max_iter: int) -> tuple[int | None, list]:
+    """Run the exact Hessian's trust region from C at given times without joint bounds (``--run``).
+
+    Per iteration: λ by least squares; the exact reduced Hessian of the Lagrangian in
+    Gauss–Newton's metric M (coordinates y = Lᵀd); the step of :func:`_trust_region`; projected
+    onto the rows in the span of M⁻¹Aᵀ; the radius ×¼ at a ratio below 0.25, ×2 above 0.75 on
+    the boundary; accepted above 0.1. The first radius is the Gauss–Newton step's M-length.
+    Returns (iterations to KKT ≤ :data:`planner.trajopt.hand_newton.KKT_TOL`, or None after
+    ``max_iter`` or a collapsed radius; [(radius, ratio) per iteration]).
+    """
+    sp = pb.spline
+    radius, log = None, []
+    for it in range(max_iter):
+        f, grad_C, Y = pb.gradient(C)
+        grad = (sp.E.T @ grad_C).ravel()
+        _, rows, _ = pb.evaluate_rows(C, s, jacobian=True)
+        A = np.vstack([r.A for r in rows])
+        lam = -np.linalg.lstsq(A.T, grad, rcond=None)[0]
+        if np.max(np.abs(grad + A.T @ lam)) <= hn.KKT_TOL * max(1.0, float(np.max(np.abs(grad)))):
+            return it, log
+        blocks = pb.hessian_blocks(Y)
+        pb.evaluate_rows(C, s, jacobian=True, lam=lam, blocks=blocks)
+        factor = sl.cholesky_banded(sp.band(pb.gauss_newton_blocks(Y)), lower=True, check_finite=False)
+        L = _dense(factor, symmetric=False)
+        Li = sl.solve_triangular(L, np.eye(L.shape[0]), lower=True)
+        At, Ht, gt = A @ Li.T, Li @ _dense(sp.band(blocks), symmetric=True) @ Li.T, Li @ grad
+        Z = np.linalg.svd(At)[2][A.shape[0] :].T
+        Hr, gr = Z.T @ Ht @ Z, Z.T @ gt
+        mu, V = np.linalg.eigh(Hr)
+        radius = float(np.linalg.norm(gr)) if radius is None else radius  # Gauss–Newton's step: −gr here
+        if radius < 1e-10:
+            return None, log
+        u = _trust_region(mu, V, gr, radius)
+        boundary = float(np.linalg.norm(u)) >= 0.999 * radius
+        predicted = -(gr @ u + 0.5 * u @ Hr @ u)
+        d = Li.T @ (Z @ u)
+        C_new = _project(pb, sp.variables(C) + d.reshape(sp.P, pb.n), s, hn._solve(factor, A.T))
+        ratio = -np.inf if C_new is None else (f - pb.cost(C_new)) / predicted
+        log.append((radius, ratio))
+        if ratio < 0.25:
+            radius /= 4
+        elif ratio > 0.75 and boundary:
+            radius *= 2
+        if ratio > 0.1:
+            C = C_new
+    return None, log
+
+
+def _compare_runs(arm, a, k, max_iter: int) -> None:
+    """Print Newton's steps without joint bounds and :func:`_trust_region_run`'s from the same start."""
+    k = dict(k, bounds=None)
+    start: dict = {}
+    search = hn._line_search
+
+    def first(pb, kkt, point, *args, **kwargs):
+        start.setdefault("point", (pb, point[0].copy(), point[1].copy()))
+        return search(pb, kkt, point, *args, **kwargs)
+
+    hn._line_search = first
+    try:
+        found = hn.newton(arm, *a[1:], **k)
+    finally:
+        hn._line_search = search
+    iterations, log = _trust_region_run(*start["point"], max_iter)
+    radii = [r for r, _ in log]
+    steps = "declined" if found is None else f"{found['iterations']} steps"
+    print(
+        f"  newton without bounds: {steps}; trust region:"
+        f" {'not converged' if iterations is None else iterations} after {len(log)} iterations,"
+        f" {sum(q > 0.1 for _, q in log)} accepted, radius first {radii[0] if radii else float('nan'):.2g},"
+        f" median {np.median(radii) if radii else float('nan'):.2g}, ratio median"
+        f" {np.median([q for _, q in log]) if log else float('nan'):.2f}",
+        flush=True,
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=6)
     parser.add_argument("--only", default="", help='e.g. "4 given": only that seed and times')
+    parser.add_argument(
+        "--run", type=int, default=0, help="also a trust-region run of this many iterations (given times)"
+    )
     args = parser.parse_args()
     arm = pl.robots.armar7()
     for seed, times, a, k in _captured_calls(args.seeds):
@@ -265,6 +346,8 @@ def main() -> None:
             f" {sum(r < 0.25 for r in ratios)} of {len(ratios)}",
             flush=True,
         )
+        if args.run and times == "given":
+            _compare_runs(arm, a, k, args.run)
 
 
 if __name__ == "__main__":
