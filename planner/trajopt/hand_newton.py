@@ -84,6 +84,7 @@ import numpy as np
 from scipy.linalg import LinAlgError, cholesky_banded, get_lapack_funcs
 
 from planner._native import (
+    UNUSED_DAYS,
     cache_dir,
     cache_problem,
     compile_enabled,
@@ -367,7 +368,9 @@ def _recorded_library(arm, label: str, build):
     The path is kept in the cache folder under :func:`_library_key`, so a later process loads
     the library without generating its C again (~1.4 s for ARMAR's interval functions).
     ``build``: () → the library's path (compiled by :func:`planner.trajopt.nlp._compiled`),
-    or None where compiling fails. None when compiling is disabled.
+    or None where compiling fails. None when compiling is disabled. A record that served is
+    marked used (its time set to now); after a build, the records that can no longer serve
+    are removed (:func:`_prune_records`).
     """
     if not compile_enabled():
         return None
@@ -381,12 +384,52 @@ def _recorded_library(arm, label: str, build):
             from planner._native import trusted_library
 
             if trusted_library(path, digest):
+                with contextlib.suppress(OSError):
+                    os.utime(record)
                 return path
     library = build()
     if library is not None and usable:
         with contextlib.suppress(OSError):
             store_checked(record, json.dumps({"library": [library, file_digest(library)]}).encode())
+        _prune_records(folder, keep=record)
     return library
+
+
+_RECORD = re.compile(r"hand-library-[0-9a-f]{32}\.json")
+
+
+def _prune_records(folder: str, *, keep: str) -> None:
+    """Remove the ``hand-library-*.json`` records of ``folder`` that can no longer serve, with their digests.
+
+    A record can no longer serve when the library it names is gone (the compiled-library
+    cache evicts libraries unused for ``UNUSED_DAYS``), or when it has not served for
+    ``UNUSED_DAYS`` itself (its key names sources of another version). ``keep`` (the record
+    just written) stays. Each key of a new version of the sources writes a new record, so
+    without this the records only accumulated (218 files in a developer's cache). A file
+    another process removes first, or that cannot be read or removed, is skipped; a malformed
+    one is removed.
+    """
+    now = time.time()
+    for name in os.listdir(folder):
+        path = os.path.join(folder, name)
+        if not _RECORD.fullmatch(name) or path == keep:
+            continue
+        try:
+            stale = now - os.stat(path).st_mtime > UNUSED_DAYS * 86400.0
+            if not stale:
+                with open(path, encoding="utf-8") as fh:
+                    raw = fh.read()
+        except OSError:
+            continue
+        if not stale:
+            try:
+                stale = not os.path.isfile(json.loads(raw)["library"][0])
+            except (ValueError, KeyError, TypeError, IndexError):  # malformed: it never serves
+                stale = True
+        if stale:
+            for victim in (path, path + ".sha256"):
+                with contextlib.suppress(OSError):
+                    os.remove(victim)
 
 
 def _interval_library(arm):
