@@ -14,6 +14,7 @@ from __future__ import annotations
 import sys
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -131,3 +132,77 @@ def test_near_equal_sequences_keep_the_forward_pass():
     assert traj.info["solver"] == "newton"
     for v, t in zip(positions, times, strict=True):
         assert np.linalg.norm(arm.position(traj.at(t)[0]) - v) < 1e-9
+
+
+def _guess(path, knots):
+    """The joint-cost guess (:func:`_joint_guess`) of a variant on ``knots``, as min_jerk builds it."""
+    from planner.ik import solve_numeric
+
+    problem = load(path)
+    task = problem.task
+    pb = min_jerk_module._problem(
+        problem.arm, problem.q0, task.target, None, task.duration, knots, "joint", "arm",
+        None, None, None, None, 1e-4, list(task.via),
+    )  # fmt: skip
+    configurations = min_jerk_module._ik_configurations(pb)
+    q_end = min_jerk_module._nearer_end(
+        pb, solve_numeric(problem.arm, task.target, problem.q0), configurations[-1]
+    )
+    return problem, pb, configurations, q_end, min_jerk_module._joint_guess(pb, q_end, configurations)
+
+
+def _check_guess(problem, pb, configurations, q_end, guess) -> None:
+    """The guess's motion: through the configurations at its times, within the limits and v_max."""
+    from planner.trajopt.transcription import Solution
+
+    assert guess is not None
+    x, s = guess
+    sol = Solution.from_normalized(pb.layout, x, pb.duration)
+    times = np.asarray(s) * pb.duration
+    q, qd = sol.sample(times)[:2]
+    np.testing.assert_allclose(q, np.array(configurations), atol=1e-9)
+    for v, t, vel in zip(pb.via, times, qd, strict=True):
+        if v.t is not None:
+            assert t == pytest.approx(v.t, abs=1e-12)
+        if v.stop:
+            assert np.max(np.abs(vel)) <= 1e-6
+    dense = np.linspace(0.0, pb.duration, int(round(pb.duration / 1e-3)) + 1)
+    Q, QD = sol.sample(dense)[:2]
+    arm = problem.arm
+    assert np.all(Q >= arm.lower - 1e-9) and np.all(Q <= arm.upper + 1e-9)
+    assert np.all(np.abs(QD) <= arm.v_max * (1.0 + 1e-9))
+    np.testing.assert_allclose(Q[[0, -1]], [problem.q0, q_end], atol=1e-9)
+
+
+def test_via_configurations_keep_off_the_limits(tmp_path):
+    """Approach 0.03 m, turned −6.6°, lowered 0.031 m: the IK nearest q0 had joints on their limits.
+
+    (Joint 2 at −1.7628 rad at the pre-grasp and the lift, joint 6 at 3.7525 at the pre-place:
+    the guess's QP was infeasible on every grid, and so was IPOPT.) Now each configuration
+    is off the limits (``_IK_MARGIN``, 0.05 rad, inside them), and the guess's QP on 51 knots has a motion.
+    """
+    path = panda_variant(
+        tmp_path, approach=0.03, retreat=0.057, durations=(2.5, 4.0, 6.0), turn=-6.6, lift=-0.031
+    )
+    problem, pb, configurations, q_end, guess = _guess(path, 51)
+    _check(problem.arm, pb, configurations)
+    inside = np.array([[q - problem.arm.lower, problem.arm.upper - q] for q in configurations])
+    assert np.min(inside) >= 0.01, f"a configuration {np.min(inside):.3g} rad from a limit"
+    _check_guess(problem, pb, configurations, q_end, guess)
+
+
+def test_the_guess_times_the_free_via_points_by_the_moves(tmp_path):
+    """Durations 1.5 s each: the reach 0 → pre-grasp → grasp is 1.069 s + 0.246 s at v_max.
+
+    The QP's time search started the pre-grasp at 0.76 s, where v_max cannot hold, and found
+    no start (no guess; IPOPT then stalled on 22, 43 and 85 knots). The free times placed by
+    the moves (:func:`_move_times`) give a motion on 85 knots.
+    """
+    path = panda_variant(tmp_path, durations=(1.5, 1.5, 1.5))
+    problem, pb, configurations, q_end, guess = _guess(path, 85)
+    _check_guess(problem, pb, configurations, q_end, guess)
+    times = min_jerk_module._move_times(pb, q_end, configurations)
+    moves = np.max(
+        np.abs(np.diff(np.array([problem.q0, *configurations]), axis=0)) / problem.arm.v_max, axis=1
+    )
+    assert times[0] >= moves[0] and times[1] - times[0] >= moves[1]  # each move has its time at v_max

@@ -18,6 +18,7 @@ q0 + Δq (10s³ − 15s⁴ + 6s⁵), of cost 720 ‖Δq‖² / T⁵ (Flash & Hog
 from __future__ import annotations
 
 import contextlib
+import inspect
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -848,13 +849,18 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
     ~0.01–0.04 rad and by 0.5–4 % in that sum (ARMAR through 5 hand positions, seeds 0–5 of
     benchmarks/trajopt.py), and such a choice only moved the start of the hand-cost Newton
     run: from it, seed 4 took more than its 40 steps and was declined to IPOPT (2.9 s and
-    14.9 s CPU, against 0.3 s from the forward pass). Every candidate is the IK's verified
-    answer (pose within 1e-10); None when an IK fails.
+    14.9 s CPU, against 0.3 s from the forward pass). A pose's IK within :data:`_IK_MARGIN`
+    of a joint limit is replaced by one that keeps the margin where the closed form finds it
+    (:func:`_off_the_limits`). Every candidate is the IK's verified answer (pose within
+    1e-10); None when an IK fails.
     """
     from planner.ik import solve_numeric
 
     def ik(v, q_seed):
-        return v.value if v.kind == "q" else np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
+        if v.kind == "q":
+            return v.value
+        q = np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
+        return q if v.kind != "pose" else _off_the_limits(pb.arm, v.value, q_seed, q)
 
     try:
         forward, q_seed = [], pb.q0
@@ -883,6 +889,42 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
     return paths[int(np.argmin(cost))][1:]
 
 
+#: [rad] How far inside its joint limits a via configuration is asked to keep (:func:`_off_the_limits`).
+_IK_MARGIN = 0.05
+
+
+def _off_the_limits(arm, T: np.ndarray, q_seed: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Return q, or the IK of pose T nearest q_seed at least :data:`_IK_MARGIN` inside the limits.
+
+    A via configuration on a limit can be passed only at rest in that joint; exactly on it
+    the guess's QP through the configurations is infeasible (its knot and Bézier-point
+    bounds are the limits moved inward by ``LIMIT_MARGIN``). When q (the IK nearest q_seed)
+    is within the margin of a limit and the arm's closed form (:func:`planner.ik.analytic`:
+    the Panda's and ARMAR's) finds a solution that keeps the margin, that one is returned
+    (its answer verified by the closed form); else q. Measured: the Panda pick-and-place of
+    approach 0.03 m, turned −6.6°, lowered 0.031 m had joints 2 and 6 on their limits at the
+    pre-grasp, the lift and the pre-place (the nearest IK to q0 on another branch), and no
+    grid solved; with the margin it solves on 51 knots.
+    """
+    from planner.ik.analytic import closed_form_of
+
+    if _keeps(arm, q, _IK_MARGIN):
+        return q
+    solver = closed_form_of(arm)
+    if solver is None or "margin" not in inspect.signature(solver.nearest).parameters:
+        return q
+    try:
+        kept = np.asarray(solver.nearest(T, q_seed, margin=_IK_MARGIN), dtype=float)
+    except PlannerError:
+        return q
+    return kept if _keeps(arm, kept, (1.0 - 1e-9) * _IK_MARGIN) else q
+
+
+def _keeps(arm, q: np.ndarray, margin: float) -> bool:
+    """Tell whether every joint of q is at least ``margin`` [rad] inside its limits."""
+    return bool(np.all((q - arm.lower >= margin) & (arm.upper - q >= margin)))
+
+
 def _nearer_end(pb: _Problem, q_end: np.ndarray, q_via: np.ndarray) -> np.ndarray:
     """Return the end configuration of the guess: q_end (the IK nearest q0) or the IK nearest q_via.
 
@@ -906,24 +948,60 @@ def _joint_guess(pb: _Problem, q_end, configurations):
 
     The guess of an IPOPT solve through via points when the reduced problem declines: every
     via point replaced by its configuration (:func:`_ik_configurations`), the same bounds and
-    free times, the end fixed at ``q_end``. None without configurations or when the QP fails
-    (IPOPT then starts from the quintic to q_end and the spread times).
+    free times, the end fixed at ``q_end``. When that QP's time search fails, the QP once at
+    the free times :func:`_move_times` gives (its search started where v_max cannot hold).
+    None without configurations or when both fail (IPOPT then starts from the quintic to
+    q_end and the spread times).
     """
     if configurations is None:
         return None
-    via = tuple(
-        Via.joint(q, t=v.t, tol=v.tol if v.kind == "q" else 0.0, stop=v.stop)
-        for q, v in zip(configurations, pb.via, strict=True)
-    )
-    joint = replace(pb, cost="joint", solver="qp", q_goal=q_end, target=None, kind="q", via=via)
     layout, arm = pb.layout, pb.arm
     lb, ub = bounds(layout, arm, pb.q0, q_end, pb.duration, pb.v_max, pb.a_max, pb.j_max)
     hull = bezier_bounds(layout, arm, pb.q0, q_end)
-    try:
-        x, _, _, _, s = _solve_through(joint, "q", q_end, q_end, (lb, ub), hull, None, {})
-    except PlannerError:
+    times = [v.t for v in pb.via], _move_times(pb, q_end, configurations)
+    for given in times:
+        if given is None:
+            continue
+        via = tuple(
+            Via.joint(q, t=t, tol=v.tol if v.kind == "q" else 0.0, stop=v.stop)
+            for q, v, t in zip(configurations, pb.via, given, strict=True)
+        )
+        joint = replace(pb, cost="joint", solver="qp", q_goal=q_end, target=None, kind="q", via=via)
+        try:
+            x, _, _, _, s = _solve_through(joint, "q", q_end, q_end, (lb, ub), hull, None, {})
+        except PlannerError:
+            continue
+        return x, s
+    return None
+
+
+def _move_times(pb: _Problem, q_end, configurations) -> list[float] | None:
+    """Return every via point's time [s] with the free ones placed by the moves at v_max, or None.
+
+    Between two points of given time t_a < t_b (the start, a via point with ``t``, the end)
+    the configurations c_0 … c_m+1 (m free via points) are m + 1 moves of τ_k = max_j
+    |c_k+1,j − c_k,j| / v_max,j [s] at least; the free via point k ends move k at
+    t_a + Σ_{i≤k} τ_i + (k + 1) σ / (m + 1), the slack σ = t_b − t_a − Σ τ shared equally
+    (each move next to a stop needs some of it to start or end at rest). None without a v_max,
+    without a free via point, or when a run has no slack (no motion through these
+    configurations keeps v_max). Measured: the Panda pick-and-place reach of 1.5 s (0 →
+    pre-grasp → grasp, moves 1.069 s and 0.246 s at v_max): the time search's start put the
+    pre-grasp at 0.76 s, the QP was infeasible there and its search found no start; on 85
+    knots it is feasible with the pre-grasp at 1.15–1.2 s (1.16 s here).
+    """
+    if pb.v_max is None or all(v.t is not None for v in pb.via):
         return None
-    return x, s
+    points = [pb.q0, *configurations, q_end]
+    moves = np.max(np.abs(np.diff(np.array(points), axis=0)) / pb.v_max, axis=1)
+    anchors = [(0, 0.0), *((i + 1, v.t) for i, v in enumerate(pb.via) if v.t is not None)]
+    anchors.append((len(points) - 1, pb.duration))
+    out = np.zeros(len(points))
+    for (a, t_a), (b, t_b) in zip(anchors[:-1], anchors[1:], strict=True):
+        slack = t_b - t_a - float(np.sum(moves[a:b]))
+        if slack <= 0.0:
+            return None
+        out[a + 1 : b + 1] = t_a + np.cumsum(moves[a:b]) + slack * np.arange(1, b - a + 1) / (b - a)
+    return [float(t) for t in out[1:-1]]
 
 
 def _via_report(pb: _Problem, sol: Solution, s, solver: str) -> list[dict]:
