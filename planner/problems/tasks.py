@@ -49,11 +49,14 @@ of approach 0.06 m on 21 knots over 10 s, where IPOPT's search starts it 0.38 s 
 release: joint 4 0.36 rad from it at their IK configurations, 2.8 rad/s against the URDF's
 2.175; on 41 knots the search starts elsewhere and solves). When no grid gives a motion,
 the error names the fields to change: ``pick_place.durations``, ``pick_place.approach`` /
-``retreat`` (a sequence: ``optimizer.duration``, ``via.t``) and ``optimizer.knots``. Not
-every failure is the grid's: on the Panda file an approach of 2 cm fails on 21, 41 and 81
-knots (and on 161; with the durations doubled, on 21) while 6 cm solves: IPOPT's free-time
-search of :func:`planner.trajopt.min_jerk` starts the pre-grasp 0.10 s before the grasp
-(hand chord lengths), the first solve there is infeasible, and the search stops there.
+``retreat`` (a sequence: ``optimizer.duration``, ``via.t``) and ``optimizer.knots``, with
+the segments' lower bounds at the arm's velocity limits (:mod:`planner.problems.bounds`): a
+segment whose bound exceeds its duration is named with both numbers, and then only the
+durations can help. On the held-out Panda variants the bounds were all within their
+durations (the 1.5 s reaches need ≥ 1.24–1.26 s), and those that raised were the guess's:
+via configurations on a joint limit, free via times where v_max cannot hold
+(:func:`planner.trajopt.min_jerk`'s ``_ik_configurations`` and ``_joint_guess``), or a grid
+too coarse for a segment so near its bound.
 """
 
 from __future__ import annotations
@@ -378,20 +381,55 @@ def optimal(problem: Problem, task: Task, **options) -> Trajectory:
             continue
         traj.info["knots_tried"] = [K for K, _ in failed] + [K]
         return traj
-    if task.kind == "pick_place":
+    tried = "; ".join(f"{K} knots: {exc}" for K, exc in failed)
+    kind = InfeasibleProblem if all(isinstance(e, InfeasibleProblem) for _, e in failed) else NotConverged
+    raise kind(
+        f"no minimum-jerk motion through the task's via points ({tried}): "
+        + _what_to_change(problem, task, grids[-1]),
+        status=failed[-1][1].status,
+        solver=failed[-1][1].solver,
+    )
+
+
+def _what_to_change(problem: Problem, task: Task, knots: int) -> str:
+    """Return what the error of :func:`optimal` tells to change, with the segments' lower bounds.
+
+    :func:`planner.problems.bounds.segment_bounds`: a segment whose bound exceeds its given
+    duration has no motion at the arm's velocity limits, on any grid ("segment 1 needs ≥
+    1.26 s at the arm's velocity limits (given 0.5 s): lengthen pick_place.durations").
+    When every bound is within its duration, the durations are not shown too short, and the
+    message says so with the bounds and the finest grid's spacing h = T / (K − 1) [s] (a
+    segment from rest to rest on knots h apart spends about h at each end below v_max).
+    """
+    from planner.problems.bounds import segment_bounds
+
+    pick = task.kind == "pick_place"
+    field = "pick_place.durations" if pick else "optimizer.duration / via.t"
+    short = []
+    found = segment_bounds(problem, task)
+    for b in found or ():
+        if b.bound > b.duration:
+            short.append(
+                f"segment {b.index} ({b.start:g}–{b.end:g} s) needs ≥ {b.bound:.3g} s at the arm's "
+                f"velocity limits (given {b.duration:g} s)"
+            )
+    if short:
+        return "; ".join(short) + f": lengthen {field}"
+    if pick:
         change = (
             "lengthen pick_place.durations (a segment too short for the joints' travel), lengthen "
             "pick_place.approach / pick_place.retreat (a free via point a few cm from a stop)"
         )
     else:
         change = "lengthen optimizer.duration, give the free via points a time (via.t)"
-    tried = "; ".join(f"{K} knots: {exc}" for K, exc in failed)
-    kind = InfeasibleProblem if all(isinstance(e, InfeasibleProblem) for _, e in failed) else NotConverged
-    raise kind(
-        f"no minimum-jerk motion through the task's via points ({tried}): {change}, or raise optimizer.knots",
-        status=failed[-1][1].status,
-        solver=failed[-1][1].solver,
-    )
+    if found:
+        h = task.duration / (knots - 1)
+        within = ", ".join(f"segment {b.index} ≥ {b.bound:.3g} s of {b.duration:g} s" for b in found)
+        change = (
+            f"the durations are not shown too short at the arm's velocity limits ({within}; "
+            f"{knots} knots {h:.3g} s apart): {change}"
+        )
+    return f"{change}, or raise optimizer.knots"
 
 
 def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | None:
