@@ -139,3 +139,52 @@ def test_durations_not_shown_too_short_say_so(tmp_path, monkeypatch):
     for b in segment_bounds(problem, problem.task):
         assert f"segment {b.index} ≥ {b.bound:.3g} s of {b.duration:g} s" in message
     assert "lengthen pick_place.durations" in message and "raise optimizer.knots" in message
+
+
+#: The held-out variant whose reach (1.5 s) is 1.29 s at v_max through its IK configurations.
+TIGHT = {"approach": 0.092, "retreat": 0.119, "durations": (1.5, 4.5, 5.0), "turn": -16.5, "lift": 0.019}
+
+
+def test_a_tight_segment_takes_a_finer_grid(tmp_path, monkeypatch):
+    """Every planned grid failing, a grid with two knot spacings within the least slack is tried.
+
+    The slack is each segment's duration less its bound's chain τ (recomputed here); the
+    shipped durations leave enough on the planned grids, and a reach too short gets none.
+    """
+    import planner.trajopt as trajopt
+
+    tried: list[int] = []
+
+    def infeasible(*args, knots, **kwargs):
+        tried.append(knots)
+        raise pl.errors.InfeasibleProblem("no", status="Infeasible_Problem_Detected", solver="ipopt")
+
+    monkeypatch.setattr(trajopt, "min_jerk", infeasible)
+    for variant, extra in ((TIGHT, 1), ({}, 0), ({"durations": (0.5, 4.0, 2.0)}, 0)):
+        problem = load(panda_variant(tmp_path, **variant))
+        tried.clear()
+        with pytest.raises(pl.errors.InfeasibleProblem):
+            optimal(problem, problem.task)
+        K, T = problem.task.knots, problem.task.duration
+        planned = [K, 2 * K - 1, 4 * K - 3]
+        assert tried[:3] == planned and len(tried) == 3 + extra
+        slack = min(
+            b.duration - _tau(b.configurations, problem.arm.v_max)
+            for b in segment_bounds(problem, problem.task)
+        )
+        if extra:
+            assert tried[-1] == 2 * planned[-1] - 1
+            assert 2 * T / (tried[-1] - 1) <= slack < 2 * T / (planned[-1] - 1)
+        elif slack > 0:
+            assert 2 * T / (planned[-1] - 1) <= slack
+
+
+@pytest.mark.slow
+def test_the_tight_variant_solves_on_the_finer_grid(tmp_path):
+    """The reach of 1.5 s: infeasible on 23, 45 and 89 knots, solved (verified) on 177 (≈ 2 min)."""
+    from tests.test_problems_pick_variants import verify
+
+    problem = load(panda_variant(tmp_path, **TIGHT))
+    traj = optimal(problem, problem.task)
+    assert traj.info["knots_tried"] == [23, 45, 89, 177]
+    verify(problem, traj)

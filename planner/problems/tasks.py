@@ -75,10 +75,22 @@ if TYPE_CHECKING:
     from planner.trajectory import Trajectory
     from planner.trajopt import Via
 
-__all__ = ["REFINEMENTS", "Grasp", "Task", "aligned_knots", "optimal", "plan_task", "read_task"]
+__all__ = [
+    "EXTRA_REFINEMENTS",
+    "REFINEMENTS",
+    "Grasp",
+    "Task",
+    "aligned_knots",
+    "optimal",
+    "plan_task",
+    "read_task",
+]
 
 #: How many times :func:`optimal` halves the knot spacing after a grid without a motion.
 REFINEMENTS = 2
+#: How many more halvings :func:`optimal` may take after those, where the segments' lower
+#: bounds at the velocity limits leave less slack than two knot spacings (:func:`_finer_grid`).
+EXTRA_REFINEMENTS = 2
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 _VIA_KEYS = {"position", "rpy_deg", "pose", "q", "q_deg", "t", "tol", "rot_tol_deg", "stop"}
@@ -351,19 +363,28 @@ def optimal(problem: Problem, task: Task, **options) -> Trajectory:
     :class:`~planner.errors.InfeasibleProblem`, or :class:`~planner.errors.NotConverged`, an
     IPOPT search that ends infeasible at its iteration limit) on 2K − 1 knots, up to
     :data:`REFINEMENTS` times and :data:`planner._checks.MAX_KNOTS` (module docstring: why a
-    finer grid can be feasible). ``options``: further keywords of ``min_jerk`` (``joint_weight``). The answer
+    finer grid can be feasible); then, when the segments' lower bounds
+    (:func:`planner.problems.bounds.segment_bounds`) leave a segment less slack than two knot
+    spacings, on the finer grid :func:`_finer_grid` gives (up to :data:`EXTRA_REFINEMENTS`
+    more halvings). ``options``: further keywords of ``min_jerk`` (``joint_weight``). The answer
     is ``min_jerk``'s, verified by it (limits at every time, via points within tolerance);
     ``info["knots"]`` the grid it was found on, ``info["knots_tried"]`` the grids tried.
     When no grid gives a motion, raises InfeasibleProblem (every grid infeasible) or
-    NotConverged, naming the fields to change and each grid's error.
+    NotConverged, naming the fields to change, each grid's error and the segments' bounds
+    (:func:`_what_to_change`).
     """
+    from planner.problems.bounds import segment_bounds
     from planner.trajopt import min_jerk
 
     grids = [task.knots]
     while len(grids) <= REFINEMENTS and 2 * grids[-1] - 1 <= _checks.MAX_KNOTS:
         grids.append(2 * grids[-1] - 1)
     failed: list[tuple[int, SolverError]] = []
-    for K in grids:
+    bounds = None  # the segments' lower bounds: computed once every planned grid has failed
+    k = 0
+    while k < len(grids):
+        K = grids[k]
+        k += 1
         try:
             traj = min_jerk(
                 problem.arm,
@@ -378,6 +399,10 @@ def optimal(problem: Problem, task: Task, **options) -> Trajectory:
             )
         except (InfeasibleProblem, NotConverged) as exc:
             failed.append((K, exc))
+            if k == len(grids) and bounds is None:
+                bounds = segment_bounds(problem, task) or []
+                finer = _finer_grid(bounds, task.duration, K)
+                grids.extend([] if finer is None else [finer])
             continue
         traj.info["knots_tried"] = [K for K, _ in failed] + [K]
         return traj
@@ -385,13 +410,37 @@ def optimal(problem: Problem, task: Task, **options) -> Trajectory:
     kind = InfeasibleProblem if all(isinstance(e, InfeasibleProblem) for _, e in failed) else NotConverged
     raise kind(
         f"no minimum-jerk motion through the task's via points ({tried}): "
-        + _what_to_change(problem, task, grids[-1]),
+        + _what_to_change(task, bounds or [], grids[-1]),
         status=failed[-1][1].status,
         solver=failed[-1][1].solver,
     )
 
 
-def _what_to_change(problem: Problem, task: Task, knots: int) -> str:
+def _finer_grid(bounds: list, duration: float, knots: int) -> int | None:
+    """Return a finer grid on which every segment's slack exceeds two knot spacings, or None.
+
+    Halving h = T / (K − 1) from ``knots`` at most :data:`EXTRA_REFINEMENTS` times (and to
+    at most MAX_KNOTS) until 2 h ≤ the least slack, d − τ, of the segments (d the duration,
+    τ that of its bound's chain: the bound plus its allowance, a time some motion through
+    those configurations keeps v_max in): a segment from rest to rest on knots h apart
+    spends about h at each end below v_max. Measured, the QP through the IK configurations
+    of the Panda's 1.5 s reaches: of chain 1.316 s, infeasible on 43 knots (h = 0.107 s)
+    and feasible on 85 (0.054 s); of chain 1.292 s, infeasible on 89 (0.125 s) and feasible
+    on 177 (0.0625 s). None without bounds, when one exceeds its duration (no grid helps),
+    or when no allowed grid is fine enough.
+    """
+    if not bounds or any(b.bound > b.duration for b in bounds):
+        return None
+    slack = min(b.duration - b.bound - b.allowance for b in bounds)
+    K = knots
+    for _ in range(EXTRA_REFINEMENTS):
+        if 2.0 * duration / (K - 1) <= slack or 2 * K - 1 > _checks.MAX_KNOTS:
+            break
+        K = 2 * K - 1
+    return K if K > knots and 2.0 * duration / (K - 1) <= slack else None
+
+
+def _what_to_change(task: Task, bounds: list, knots: int) -> str:
     """Return what the error of :func:`optimal` tells to change, with the segments' lower bounds.
 
     :func:`planner.problems.bounds.segment_bounds`: a segment whose bound exceeds its given
@@ -401,13 +450,10 @@ def _what_to_change(problem: Problem, task: Task, knots: int) -> str:
     message says so with the bounds and the finest grid's spacing h = T / (K − 1) [s] (a
     segment from rest to rest on knots h apart spends about h at each end below v_max).
     """
-    from planner.problems.bounds import segment_bounds
-
     pick = task.kind == "pick_place"
     field = "pick_place.durations" if pick else "optimizer.duration / via.t"
     short = []
-    found = segment_bounds(problem, task)
-    for b in found or ():
+    for b in bounds:
         if b.bound > b.duration:
             short.append(
                 f"segment {b.index} ({b.start:g}–{b.end:g} s) needs ≥ {b.bound:.3g} s at the arm's "
@@ -422,9 +468,9 @@ def _what_to_change(problem: Problem, task: Task, knots: int) -> str:
         )
     else:
         change = "lengthen optimizer.duration, give the free via points a time (via.t)"
-    if found:
+    if bounds:
         h = task.duration / (knots - 1)
-        within = ", ".join(f"segment {b.index} ≥ {b.bound:.3g} s of {b.duration:g} s" for b in found)
+        within = ", ".join(f"segment {b.index} ≥ {b.bound:.3g} s of {b.duration:g} s" for b in bounds)
         change = (
             f"the durations are not shown too short at the arm's velocity limits ({within}; "
             f"{knots} knots {h:.3g} s apart): {change}"
