@@ -165,12 +165,17 @@ def test_the_reviewers_variant_solves_on_its_grid(tmp_path):
 
 @pytest.mark.slow
 def test_a_task_infeasible_on_every_grid_names_the_durations(tmp_path):
-    """A 0.5 s reach of joint 5 by 2.8 rad (v_max 2.61 rad/s): no grid helps; the error says what to do."""
+    """A 0.5 s reach of joint 5 by 2.8 rad (v_max 2.61 rad/s): no grid helps; the error says what to do.
+
+    The reach's lower bound at the velocity limits (tests/test_problems_bounds.py checks it)
+    exceeds 0.5 s: the error names that segment and only the durations.
+    """
     problem = load(panda_variant(tmp_path, durations=(0.5, 4.0, 2.0)))
     with pytest.raises(pl.errors.PlannerError, match="lengthen pick_place.durations") as info:
         optimal(problem, problem.task)
     assert f"{problem.task.knots} knots: IPOPT found no feasible" in str(info.value)
-    assert "pick_place.approach" in str(info.value) and "optimizer.knots" in str(info.value)
+    assert "segment 1 (0–0.5 s) needs ≥ 1.2" in str(info.value) and "(given 0.5 s)" in str(info.value)
+    assert "pick_place.approach" not in str(info.value) and "optimizer.knots" not in str(info.value)
 
 
 def test_the_grids_refined_and_the_error(tmp_path, armar_problem, monkeypatch):
