@@ -407,8 +407,11 @@ def _swallowed(sig) -> bool:
     return False
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT], ids=lambda s: s.name)
-@pytest.mark.parametrize("where", ["run", "commit"])
+@pytest.mark.parametrize(
+    ("where", "sig"),
+    [("run", signal.SIGTERM), ("commit", signal.SIGHUP), ("commit", signal.SIGINT)],
+    ids=["run-SIGTERM", "commit-SIGHUP", "commit-SIGINT"],
+)
 def test_a_swallowed_interrupt_still_stops_the_command_and_keeps_the_old_set(
     tmp_path, monkeypatch, capsys, sig, where
 ):

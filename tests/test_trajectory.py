@@ -333,6 +333,7 @@ def test_ctrl_c_while_an_npz_is_written_is_a_clean_keyboard_interrupt(step, nth)
             before = fh.read()
         unraisable = []
         hook, sys.unraisablehook = sys.unraisablehook, unraisable.append
+        gc.freeze()  # the collection below then scans only what the save made (seconds in a full session)
         try:
             setattr(owner, name, interrupted)
             try:
@@ -345,6 +346,7 @@ def test_ctrl_c_while_an_npz_is_written_is_a_clean_keyboard_interrupt(step, nth)
                 setattr(owner, name, original)
             gc.collect()
         finally:
+            gc.unfreeze()
             sys.unraisablehook = hook
         assert unraisable == []
         if len(calls) < nth:  # fewer calls than nth: no signal, an ordinary save
