@@ -65,6 +65,7 @@ _DAMP = 1e-30  # λ of the box least-squares steps (keeps them strictly convex)
 _MAX_STEP = 0.5  # rad: largest change of one joint in one step
 _SLIDE_ITERS = 40  # most steps of one slide
 _SLIDE_GAIN = 1e-14  # slide stops where the secant step would gain less than this [rad²]
+_SLIDE_CUTS = 12  # a slide step is quartered at most this many times
 _LANDING_STEPS = 2  # Gauss–Newton steps on the range variables at each lattice point (landings)
 
 
@@ -250,15 +251,18 @@ def slide(
     """Move the solution q along the solution curve to the nearest point to q_ref (module docstring).
 
     Minimizes Σ w_j (q_j − r_j)² (w (7,) > 0) within [lower, upper]; each step is restored
-    onto e = 0 by :func:`reduced_solve` to ``tol`` and kept when nearer. Returns a solution
-    (‖e‖ ≤ tol) no farther from q_ref than q, or q itself.
+    onto e = 0 by :func:`reduced_solve` to ``tol`` and kept when nearer; a step that is not is
+    quartered (at most :data:`_SLIDE_CUTS` times), and the next one starts from 4× the fraction
+    that worked (up to the full step: the failed restorations, which run to their patience,
+    were two thirds of a slide's time where the curve bends). Returns a solution (‖e‖ ≤ tol)
+    no farther from q_ref than q, or q itself.
     """
 
     def dist(x):
         return float(w @ (x - q_ref) ** 2)
 
     best, best_d = q, dist(q)
-    x, prev = q, None
+    x, prev, trust = q, None, 1.0
     for _ in range(_SLIDE_ITERS):
         _, J = search.error_jacobian(x)
         t = _tangent(J, F)
@@ -281,9 +285,9 @@ def slide(
         moving = (dx != 0.0) & ~(up | down)
         reach = np.full(7, np.inf)
         reach[moving] = np.where(dx > 0.0, upper - x, lower - x)[moving] / dx[moving]
-        frac = min(1.0, float(reach.min()))
+        frac = min(trust, float(reach.min()))
         moved = None
-        for _ in range(12):
+        for _ in range(_SLIDE_CUTS):
             y, err = reduced_solve(search, np.clip(x + frac * dx, lower, upper), F, lower, upper, tol=tol)
             if err <= tol and dist(y) < best_d:
                 moved = y
@@ -291,6 +295,7 @@ def slide(
             frac *= 0.25
         if moved is None:
             break
+        trust = min(1.0, 4.0 * frac)  # the next step starts from the fraction that worked, quadrupled
         prev = (x, g, t)
         best, best_d = moved, dist(moved)
         if float(np.abs(moved - x).max()) < 1e-13:
