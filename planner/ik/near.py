@@ -67,6 +67,7 @@ arm and orthogonal to the range of J, σ_min ~ 1e-12): not solutions, so not acc
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -130,6 +131,8 @@ _BOUND_SCATTER = 2  # members per turn drawn with family joints on bounds, besid
 _LATTICE = (0.25, 0.4)  # rad: the landings' lattice spacing with one triple aligned, at the corner (_landed)
 _LANDED = 6  # at most this many distinct landings are solved (_landed) ...
 _LANDED_TRIED = 16  # ... of at most this many tried
+_PAIR_SEEDS = 4  # at most this many members of the pair families seed the reduced iteration (_pair_members)
+_FLAT_STARTS = 3  # the nearest this many distinct answers are descended over flat sets (_flattened)
 _FLAT_ROUNDS = 4  # rounds of the flat descent and the descent from the aligned answer (_flattened)
 
 
@@ -837,7 +840,9 @@ class NearIK:
         (:meth:`_split_roots`), then the descent along the arm's own solutions to the locally
         nearest one (:meth:`planner.ik.polish.Polisher.descend`), against the local solve from
         q_ref (near a limit the ideal arm's nearest can lie in another region than the arm's:
-        the nearer of the two is returned). Where that fails the check
+        the nearer of the two is returned; where the local solve is nearer and itself near a
+        singular configuration, or a first seed nearer than the answer polishes onto no solution,
+        the other seeds below compete too). Where that fails the check
         (the ideal answer's counterpart lies outside the limits, or the ideal arm has none:
         near its reach, an SRS pose is moved just within it), or lies near a singular
         configuration or within the stretched elbow's band (:meth:`_doubtful`), more seeds
@@ -851,6 +856,9 @@ class NearIK:
         family (:meth:`_scattered`) before the numeric IK, whose failure there raises
         NotConverged saying so; where some seed solved it, the numeric IK from q_ref competes
         on SRS arms (at aligned axes its local answer was nearer on 4 of 120 held-out poses).
+        With θ2 or θ6 near 0 and the elbow bent, the pair families' members nearest q_ref
+        compete (:meth:`_pair_members`); the nearest three distinct answers are each descended
+        over flat solution sets (:meth:`_flattened`) before the nearest is returned.
         The answer is the real arm's locally nearest solution from the
         best seed, not proved its global nearest (benchmarks/ik_near.md counts how often the
         numeric IK's local answer was nearer).
@@ -888,17 +896,30 @@ class NearIK:
         if len(firsts) == 2 and np.abs(firsts[1] - firsts[0]).max() <= _SAME:
             firsts = firsts[:1]
         seed = firsts[0] if firsts else None
-        found = [x for x in (self._refine(T, x, ref, w) for x in firsts) if x is not None]
+        refined = [(x, self._refine(T, x, ref, w)) for x in firsts]
+        found = [p for _, p in refined if p is not None]
         for x in firsts:  # the Panda at an aligned pair: the real arm's roots of x's splits
             found += self._split_roots(T, x, ref, w)
         best = min(found, key=lambda x: _dist(x, ref, w)) if found else None
-        if best is not None and not self._doubtful(T, best):
+        # a seed nearer than best that polishes onto no solution (the widened arm's nearest beyond
+        # a limit, clipped: the rtb iiwa with θ4 on its limit, θ2 = θ6 = 0): the real arm's
+        # nearest may lie near the limit where the ideal arms have none, so more seeds compete
+        lost = best is not None and any(
+            p is None and _dist(x, ref, w) < _dist(best, ref, w) for x, p in refined
+        )
+        local = None
+        if best is not None and not lost and not self._doubtful(T, best):
             # near a limit the ideal arm's nearest can lie in another region than the arm's:
             # the local solve from q_ref competes
             local = self._from_ref(T, ref, w)
-            if local is not None and _dist(local, ref, w) < _dist(best, ref, w):
+            if local is None or _dist(local, ref, w) >= _dist(best, ref, w):
+                return self._settled(T, best, ref, w)
+            if not self._doubtful(T, local):
                 return self._settled(T, local, ref, w)
-            return self._settled(T, best, ref, w)
+            # nearer than the ideal arm's nearest, and near a singular configuration (θ2 = θ6 = 0
+            # with the elbow bent, 6 decimals: 2.642 against the ideal arm's 2.837, and 2.327 after the
+            # flat descent): the ideal arm's answer is doubtful there too, the other seeds compete
+            best = local
         # the other seeds: the ideal arm's solutions on a grid of its redundancy parameter and at
         # its intervals' ends and middles (near the stretched elbow also at the poses of other
         # elbow angles), the nearest polished, the nearest of those descended
@@ -938,7 +959,7 @@ class NearIK:
             p = self._polisher.descend(T, p, ref, weights=w, tol=max(0.1 * POSE_TOL, 1.001 * err))
             if self._passes(T, p[None])[0]:
                 found.append(p)
-        local = self._from_ref(T, ref, w)
+        local = self._from_ref(T, ref, w) if local is None else local
         if local is not None:
             found.append(local)
         for x in self._aligned_seeds(T, ref):  # the stretched corner, where the polish stalls
@@ -961,6 +982,7 @@ class NearIK:
         members += branches
         bar = min((_dist(x, ref, w) for x in found), default=math.inf)
         found += self._reduced(T, ref, w, members, bar=bar)
+        found += self._pair_members(T, ref, w, members)
         found = found or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
         if found and self.structure == "srs":  # at aligned axes the numeric IK from ref competes
             try:
@@ -968,20 +990,33 @@ class NearIK:
             except (NotConverged, Unreachable):
                 pass
         if found:
-            best = self._flattened(T, min(found, key=lambda x: _dist(x, ref, w)), ref, w)
+            # the nearest few distinct answers, each descended over its flat solution set (the
+            # nearest before need not be the nearest after: 1.998 against 1.992 on a 6-decimal
+            # iiwa with the wrist triple aligned)
+            tops: list[np.ndarray] = []
+            for x in sorted(found, key=lambda x: _dist(x, ref, w)):
+                if all(np.abs(x - t).max() > _FOLD_SAME for t in tops):
+                    tops.append(x)
+                    if len(tops) >= _FLAT_STARTS:
+                        break
+            best = min((self._flattened(T, x, ref, w) for x in tops), key=lambda x: _dist(x, ref, w))
             return self._settled(T, best, ref, w, doubtful=True)
         return self._numeric(T, ref, w)
 
     def _flattened(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
         """Return q, or its descent over a flat solution set toward ref when that passes and is nearer.
 
-        SRS arms near aligned axes only (:func:`aligned_sets`): there J can be rank-deficient
+        SRS arms near aligned axes (:func:`aligned_sets`) or a singular configuration
+        (:meth:`_singularity` < 1e-2: θ2 = θ6 = 0 with the elbow bent, where the descent from the
+        local solve stopped 0.32 rad short on a 6-decimal iiwa) only: there J can be rank-deficient
         (σ_min ~ 1e-18 σ_max at the 8-decimal iiwa's corner), the solutions near q more than a
         curve, and the one-dimensional descents stop 1e-6 … 2e-3 rad short. Up to
         :data:`_FLAT_ROUNDS` rounds of :meth:`Polisher.descend_flat` then :meth:`Polisher.descend`,
         each kept when it passes the check (:meth:`_passes`) and is nearer.
         """
-        if self.structure != "srs" or not aligned_sets(q, self._small):
+        if self.structure != "srs":
+            return q
+        if not aligned_sets(q, self._small) and not self._singularity(T, q) < _SINGULAR:
             return q
         for _ in range(_FLAT_ROUNDS):
             start = _dist(q, ref, w)
@@ -1110,6 +1145,67 @@ class NearIK:
                 if self._passes(T, p[None])[0]:
                     found.append(p)
         return found
+
+    def _pair_members(self, T: np.ndarray, ref: np.ndarray, w, members: list[np.ndarray]) -> list[np.ndarray]:
+        """Return the solutions from the pair families' members nearest ref (SRS arms, the elbow bent).
+
+        With θ2 (θ6) of a member within ``self._small`` of 0 and the elbow bent (no
+        :func:`aligned_sets`), axes 1 and 3 (5 and 7) nearly coincide: the ideal arm's solutions
+        keep only θ_a + s θ_b (s = ±1 the axes' relative sense), and the real arm's are a curve
+        near that family, σ_min(J) ~ 1e-7, where the descents creep. Each such pair's member
+        nearest ref, θ_a = (w_a r_a + w_b (σ − s r_b)) / (w_a + w_b) for σ = θ_a + s θ_b + 2πk
+        (k = −1, 0, 1; clipped into the limits), seeds the reduced iteration (:func:`reduced_solve`,
+        F = the pairs' first joints), slid along its curve (:func:`slide`), descended, checked.
+        At most :data:`_PAIR_SEEDS` distinct seeds, nearest ref first. Empty for other arms.
+        """
+        if self.structure != "srs":
+            return []
+        lo, hi = self.lower, self.upper
+        wv = np.ones(7) if w is None else np.maximum(w, 1e-9 * max(float(w.max()), 1e-300))
+        search = self._polisher._search(T)
+        seeds: list[tuple[float, np.ndarray, np.ndarray]] = []
+        for x in members:
+            if aligned_sets(x, self._small):
+                continue  # the elbow stretched: the triples' families (_reduced)
+            pairs = [(a, b) for a, m, b in ((0, 1, 2), (4, 5, 6)) if abs(math.sin(x[m])) <= self._small]
+            if not pairs:
+                continue
+            omega = search.error_jacobian(np.clip(x, lo, hi))[1][3:]
+            F = np.zeros(7, dtype=bool)
+            options = []
+            for a, b in pairs:
+                F[a] = True
+                sense = float(np.sign(omega[:, a] @ omega[:, b])) or 1.0
+                total = x[a] + sense * x[b]
+                choices = []
+                for k in (-1, 0, 1):
+                    sigma = total + 2.0 * math.pi * k
+                    ya = (wv[a] * ref[a] + wv[b] * (sigma - sense * ref[b])) / (wv[a] + wv[b])
+                    choices.append((a, b, ya, sense * (sigma - ya)))
+                options.append(choices)
+            for combo in itertools.product(*options):
+                y = x.copy()
+                for a, b, ya, yb in combo:
+                    y[a], y[b] = ya, yb
+                y = np.clip(y, lo, hi)
+                seeds.append((_dist(y, ref, w), y, F))
+        seeds.sort(key=lambda c: c[0])
+        out: list[np.ndarray] = []
+        tried: list[np.ndarray] = []
+        for _d, y, F in seeds:
+            if len(tried) >= _PAIR_SEEDS:
+                break
+            if any(np.abs(y - t).max() <= _FOLD_SAME for t in tried):
+                continue
+            tried.append(y)
+            p, err = reduced_solve(search, y, F, lo, hi, tol=0.1 * POSE_TOL)
+            if err > _POLISHED_TOL:
+                continue
+            p = slide(search, p, ref, wv, F, lo, hi, tol=0.1 * POSE_TOL)
+            p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
+            if self._passes(T, p[None])[0]:
+                out.append(p)
+        return out
 
     def _reduced(
         self, T: np.ndarray, ref: np.ndarray, w, members: list[np.ndarray], *, bar: float = math.inf

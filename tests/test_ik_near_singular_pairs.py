@@ -1,0 +1,121 @@
+"""NearIK where both pairs of SRS axes align with the elbow bent (θ2 ≈ θ6 ≈ 0, θ4 away from 0).
+
+The arms are pybullet's iiwa 14 written with 6 and 8 decimals (:mod:`test_ik_near_rounded`'s
+``rounded`` fixture, no offsets). At θ2 = θ6 = 0 the ideal arm's solutions of a pose are a
+family (θ1 + θ3 and θ5 + θ7 fixed, besides the arm angle), the real arm's are near it with
+σ_min(J) ~ 1e-7: there the local solve from q_ref can beat the ideal arm's nearest, and the
+one-dimensional descent creeps along the solutions. The truths: the arm's own Pinocchio FK, q
+itself (a solution within the limits) and the numeric IK's answers from q_ref and from q, each
+descended toward q_ref (:meth:`Polisher.descend` and :meth:`Polisher.descend_flat`) and
+checked (pose to 1e-12, limits).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from conftest import derandomized
+from hypothesis import given
+from hypothesis import strategies as st
+from test_ik_near_rounded import pose_error, rounded  # noqa: F401 (the fixture)
+
+import planner as pl
+
+
+def independent_best(arm, ik, T, q, q_ref) -> float:
+    """Return the least ‖x − q_ref‖ over q and the numeric IK's answers from q_ref and q, descended.
+
+    Each start's answer is descended toward q_ref by the two descents, three rounds, a step kept
+    where it is nearer and passes NearIK's check (FK to 1e-12 within the limits): solutions found
+    without NearIK's seeds.
+    """
+    best = float(np.linalg.norm(q - q_ref))
+    for start in (q_ref, q):
+        try:
+            y = pl.ik.solve_numeric(arm, T, start, closed_form=False, tol=1e-12)
+        except pl.errors.PlannerError:
+            continue
+        for _ in range(3):
+            for step in (ik._polisher.descend, ik._polisher.descend_flat):
+                x = step(T, y, q_ref, tol=5e-13)
+                if np.linalg.norm(x - q_ref) < np.linalg.norm(y - q_ref) and ik._passes(T, x[None])[0]:
+                    y = x
+        if pose_error(arm, y, T) <= 1e-12 and np.all(y >= arm.lower) and np.all(y <= arm.upper):
+            best = min(best, float(np.linalg.norm(y - q_ref)))
+    return best
+
+
+def check(arm, ik, q, q_ref) -> None:
+    """nearest(fk(q), q_ref) is in the limits, on the pose (1e-12), no farther than the independent best."""
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper) and pose_error(arm, s, T) <= 1e-12
+    best = independent_best(arm, ik, T, q, q_ref)
+    assert np.linalg.norm(s - q_ref) <= best + 1e-9, (q.tolist(), q_ref.tolist())
+
+
+def test_known_miss_local_solve_at_both_pairs(rounded):  # noqa: F811
+    """srs3's held-out pose (6 decimals; θ2 = −6.8e-10, θ6 = 7.4e-11, θ4 = −0.84).
+
+    nearest answered 2.6422 from q_ref, the numeric IK from q_ref (descended) 2.6417: the local
+    solve from q_ref had beaten the ideal arm's nearest (2.837) and was returned without the
+    descent over its near-flat solutions, nor the other seeds' competition.
+    """
+    arm, ik = rounded(6, 0.0, 0)
+    q = np.array([-0.9423635902821443, -6.79569127781618e-10, 2.1313691801465806, -0.8402957329949601,
+                  0.4530533766680871, 7.44025523419733e-11, 0.4811933368969443])  # fmt: skip
+    q_ref = np.array([2.2384809635003284, 1.354287508666137, -0.3889207814340594, -1.0820160381977688,
+                      0.8756207036033223, 0.37043640062994854, 2.5630781113390877])  # fmt: skip
+    check(arm, ik, q, q_ref)
+
+
+@st.composite
+def both_pairs(draw):
+    """Draw (digits, q fractions, θ2, θ4 side and size, θ6, edges, q_ref fractions)."""
+    digits = draw(st.sampled_from([6, 8]))
+    u = np.array(draw(st.lists(st.floats(0.02, 0.98), min_size=7, max_size=7)))
+    small = [draw(st.sampled_from([-1.0, 1.0])) * draw(st.sampled_from([0.0, 1e-12, 1e-10, 1e-8, 1e-6]))
+             for _ in range(2)]  # fmt: skip
+    bend = draw(st.sampled_from([-1.0, 1.0])) * draw(st.floats(0.05, 2.0))
+    edge = np.zeros(7, dtype=int)
+    for j in draw(st.lists(st.sampled_from([0, 2, 4, 6]), max_size=2, unique=True)):
+        edge[j] = draw(st.sampled_from([-1, 1]))
+    u_ref = np.array(draw(st.lists(st.floats(0.02, 0.98), min_size=7, max_size=7)))
+    return digits, u, small, bend, edge, u_ref
+
+
+@derandomized(6)
+@given(case=both_pairs())
+def test_nearest_at_both_pairs_aligned(rounded, case):  # noqa: F811
+    """Across the family: nearest no farther than q, nor the numeric IK's descended answers.
+
+    q_ref within its limits (0.02 … 0.98 of each range, as :mod:`test_ik_near_aligned` draws
+    it); with q_ref on every lower limit the ideal arm's own closed form misses the family
+    (:func:`test_known_miss_ideal_closed_form_at_both_pairs`).
+    """
+    digits, u, small, bend, edge, u_ref = case
+    arm, ik = rounded(digits, 0.0, 0)
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    q = np.where(edge < 0, lo, np.where(edge > 0, hi, lo + u * (hi - lo)))
+    q[1], q[3], q[5] = small[0], math.copysign(min(abs(bend), hi[3]), bend), small[1]
+    check(arm, ik, q, lo + u_ref * (hi - lo))
+
+
+@pytest.mark.xfail(
+    strict=True, reason="open: SrsIK.nearest on the ideal arm misses its θ2 = θ6 = 0 family here"
+)
+def test_known_miss_ideal_closed_form_at_both_pairs(rounded):  # noqa: F811
+    """Found by test_nearest_at_both_pairs_aligned with q_ref drawn on the limits (6 decimals).
+
+    θ2 = θ6 = 0, θ4 = −1, q_ref = the lower limits: nearest answers 5.107, the ideal arm's
+    (and the widened arm's) closed-form nearest, where q is at 3.566 and its descent 3.502;
+    SrsIK on the nominal iiwa 14 answers 3.471 for the same q and q_ref. The local solve from
+    q_ref (every joint on a limit) finds nothing, and the grid of the ideal arm's rows polishes
+    onto no member of the family. Open: the cause is in the ideal arm's closed form
+    (planner/ik/srs), not fixed here.
+    """
+    arm, ik = rounded(6, 0.0, 0)
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    q = lo + np.array([0.0625, 0.5, 0.0625, 0.5, 0.0625, 0.5, 0.25]) * (hi - lo)
+    q[1], q[3], q[5] = 0.0, -1.0, 0.0
+    check(arm, ik, q, lo.copy())
