@@ -528,11 +528,11 @@ def test_nearest_against_the_numeric_ik(rounded, case):  # noqa: F811
     against_numeric_check(rounded, case)
 
 
-# open: the shoulder triple aligned (θ2 = 1e-10, θ4 = 1e-6) with θ7 on its lower limit, 8
-# decimals, q_ref 0.3 off: the answer was 4.2e-5 farther than q (σ_min(J) ~ 1e-13 σ_max), the
-# first of the 200 examples to fail (issue 18 family 3: not fixed here)
+# Formerly a non-strict xfail: the shoulder triple aligned (θ2 = 1e-10, θ4 = 1e-6) with θ7 on
+# its lower limit, 8 decimals, q_ref 0.3 off: the answer was 4.2e-5 farther than q (σ_min(J)
+# ~ 1e-13 σ_max). The draw has changed since (the modules' constants seed it), all 200
+# examples pass (187 s), and 60 such poses drawn on purpose found no miss.
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="open: 4.2e-5 farther than q at the aligned shoulder, θ7 on a limit")
 @SLOW
 @given(case=aligned_poses(ROUNDED_ONLY))
 def test_nearest_against_the_numeric_ik_many(rounded, case):  # noqa: F811
