@@ -54,6 +54,16 @@ and never stop the evaluation. The method:
   and q4 = −1e-5: one of 1.8e-7 rad, across which q3 and q5 turn by 0.08 rad, inside a
   cell of 2.7e-6 rad over which they turned by 0.84 rad and q2's margin rose and fell
   again, so that the chord rates put the window's span past it);
+* **chosen rows** — on the elbow's continuum (:func:`chosen`: a q7 band of width
+  ~2·ELBOW_CONTINUUM/|dg/dq7|, ~2e-9 rad, round the elbow event's q7*) the rows are the
+  arm planes of the largest margin, chosen among near-ties at each point, not a function of
+  q7: neighbouring points 1e-12 rad apart can differ by radians, so no cell is smooth
+  enough for the subdivision, and splitting ran away (16⁴ points per cell, 5 s compiled,
+  over 10 minutes in NumPy, at q4 = 0 on pybullet's limit). A chosen row therefore counts
+  as live for the change of M_b (its cell is split when M_b jumps at its other end) but not
+  for the bend nor for the joints' chord rates: a cell with a chosen end is not split by
+  its bend and not searched by the rates; the band is resolved by the elbow event's
+  tan-spaced points, the extremum search of M_b and the bisection of its ends;
 * **hidden windows** — around every grid extremum of M_b that could cross 0 within its two
   cells (|M_b| ≤ 2 × its steeper slope × its wider cell; the first and last points, with
   one neighbour, within their one cell), a golden-section search for the extremum; and
@@ -90,6 +100,7 @@ bound blows up at exactly the singular sets the events refine, and is not implem
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,7 +120,17 @@ from planner.ik.panda.closed_form import (
 from planner.ik.panda.correction import corrected
 from planner.ik.panda.structure import PandaParams
 
-__all__ = ["Scan", "scan", "margin", "merge_intervals", "N_GRID", "SKIP", "reach_events"]
+__all__ = [
+    "Scan",
+    "scan",
+    "margin",
+    "merge_intervals",
+    "N_GRID",
+    "SKIP",
+    "reach_events",
+    "chosen",
+    "evaluations",
+]
 
 N_GRID = 120  # grid cells over q7's range (≈ 48 mrad for the Panda; subdivided where fast)
 _CLUSTER = 8  # points event ± step·(k/8)², k = 1…7, around each elbow event
@@ -128,6 +149,7 @@ _POLE_MIN = 1e-13  # rad: ε/k below this puts every tan-spaced point on q7* its
 _NEAR_ELBOW = 0.1  # m: a grid minimum of |g| (closed_form.elbow_g) below this is searched likewise
 _DISTINCT = 1e-14  # rad: of the grid and its events, a point this close to the one before is left out
 _RATE_SAFETY = 2.0  # a cell's hidden-window test takes M_b's slope as this × its fastest joint's chord rate
+_COUNT = threading.local()  # .points: the q7 values evaluate() has computed on this thread
 
 
 @dataclass
@@ -136,13 +158,16 @@ class Scan:
 
     ``theta`` (m,) sorted q7 values [rad] (grid, events, subdivisions and hidden-window
     points; not the refined interval ends), ``q`` (m, 8, 7), ``ok`` (m, 8) feasibility,
-    ``branch_intervals`` eight lists of (lo, hi).
+    ``branch_intervals`` eight lists of (lo, hi), ``evaluations`` the q7 values at which
+    :func:`evaluate` computed the branches (the scan's work: grid, subdivisions, searches and
+    bisections).
     """
 
     theta: np.ndarray
     q: np.ndarray
     ok: np.ndarray
     branch_intervals: list[list[tuple[float, float]]] = field(default_factory=list)
+    evaluations: int = 0
 
     def intervals(self) -> list[tuple[float, float]]:
         """Union of the branches' intervals (q7 values with at least one solution)."""
@@ -169,12 +194,36 @@ def evaluate(p: PandaParams, R7, P7, t) -> tuple[np.ndarray, np.ndarray]:
     """Return (q (n, 8, 7), M (n, 8)) at q7 = t (n,) by :func:`branches` and :func:`margin`.
 
     On a rounded arm the rows next to a limit are corrected onto it (:mod:`.correction`).
+    Counted in :func:`evaluations`.
     """
+    _COUNT.points = evaluations() + np.size(t)
     q, mr, mp = branches(p, R7, P7, t)
     M = margin(p, q, mr, mp)
     if p.chain is None:
         return q, M
     return corrected(p, R7, P7, q, M, lambda i, b, x: margin(p, x, mr[i, b], mp[i, b]))
+
+
+def evaluations() -> int:
+    """Return how many q7 values :func:`evaluate` has computed on this thread (a work counter)."""
+    return int(getattr(_COUNT, "points", 0))
+
+
+def chosen(p: PandaParams, R7, P7, t: np.ndarray) -> np.ndarray:
+    """Return (m, 8) bool: the rows at q7 = t (m,) on the elbow's continuum.
+
+    There (|g| < ELBOW_CONTINUUM, :func:`.closed_form.elbow_g`; only on an arm with
+    ``p.elbow_singular``) :func:`.closed_form.branches` takes, per shoulder flip, the arm plane
+    of the largest margin: a choice among ties, not a function of q7, that can turn the joints
+    by radians between two points 1e-11 rad apart. Such rows bound nothing about their cells
+    (module docstring, "chosen rows").
+    """
+    out = np.zeros((t.size, N_BRANCHES), dtype=bool)
+    if p.elbow_singular:
+        for ie in range(2):
+            g = elbow_g(p, R7, P7, t, ie)[1]
+            out[:, 4 * ie : 4 * ie + 4] = (np.hypot(g[:, 0], g[:, 1]) < ELBOW_CONTINUUM)[:, None]
+    return out
 
 
 def reach_events(p: PandaParams, R7: np.ndarray, P7: np.ndarray, *, elbow: bool = False) -> np.ndarray:
@@ -401,11 +450,12 @@ def _subdivide(p, R7, P7, t, q, M, fresh=None):
     # after a round, the points it added
     for _ in range(_ROUNDS):
         live = M >= -SKIP
-        both = live[:-1] & live[1:]
+        smooth = live & ~chosen(p, R7, P7, t)  # a chosen row has no bend to measure
+        both = smooth[:-1] & smooth[1:]
         one = (live[:-1] ^ live[1:]) & np.isfinite(M[:-1]) & np.isfinite(M[1:])
         with np.errstate(invalid="ignore"):
             change = np.abs(np.diff(M, axis=0))
-        jump = np.where(both, _bend(t, q, live), np.where(one, change, 0.0)).max(axis=1)
+        jump = np.where(both, _bend(t, q, smooth), np.where(one, change, 0.0)).max(axis=1)
         if fresh is not None:  # after the first round only cells within one cell of a new point change
             near = fresh[:-1] | fresh[1:]
             near[1:] |= fresh[:-2]
@@ -471,10 +521,11 @@ def _joint_rates(t: np.ndarray, q: np.ndarray, live: np.ndarray) -> np.ndarray:
     return out
 
 
-def _window_spans(p: PandaParams, t, q, M) -> tuple[np.ndarray, ...]:
+def _window_spans(p: PandaParams, t, q, M, smooth) -> tuple[np.ndarray, ...]:
     """Return the cells (i, b) where M_b can take the other sign, and the spans (lo, hi) to search.
 
-    For the cells whose ends are live with one feasibility, each joint's margin δ_j moving at
+    For the cells whose ends are live and not chosen (``smooth`` (m, 8): M_b ≥ −SKIP and not
+    :func:`chosen`) with one feasibility, each joint's margin δ_j moving at
     most L_j = ``_RATE_SAFETY`` × :func:`_joint_rates`: a window (M_b < 0 at both ends) needs
     every δ_j ≥ 0, so δ_j(t0) < 0 puts it after t0 + |δ_j(t0)|/L_j and δ_j(t1) < 0 before
     t1 − |δ_j(t1)|/L_j, and a reach or ψ term below 0 at both ends (their events are grid
@@ -482,7 +533,7 @@ def _window_spans(p: PandaParams, t, q, M) -> tuple[np.ndarray, ...]:
     δ_j below 0, δ_j(t0) + δ_j(t1) < L_j h (the whole cell is searched). Cells that fail the
     test with the fastest L_j alone, (M_0 + M_1 ± L h)/2 of the other sign, are left out first.
     """
-    live = M >= -SKIP
+    live = smooth
     h = np.diff(t)
     L = _RATE_SAFETY * _joint_rates(t, q, live)  # (m−1, 8, 6)
     jm = joint_margins(p, q) + LIMIT_TOL  # (m, 8, 6)
@@ -540,7 +591,7 @@ def _hidden(p, R7, P7, t, q, M):
         x, val = _golden(p, R7, P7, ta[i], tb[i], br, sign)
         flip = (val >= 0) if sign > 0 else (val < 0)
         out.append(x[flip])
-    _, br, lo, hi, sg = _window_spans(p, t, q, M)
+    _, br, lo, hi, sg = _window_spans(p, t, q, M, (M >= -SKIP) & ~chosen(p, R7, P7, t))
     for sign in (1.0, -1.0):
         k = sg == sign
         if not k.any():
@@ -577,6 +628,7 @@ def scan(p: PandaParams, R7: np.ndarray, P7: np.ndarray, *, window=None, n_grid:
         a, b = max(a, float(window[0])), min(b, float(window[1]))
     if a > b:
         return Scan(np.empty(0), np.empty((0, N_BRANCHES, 7)), np.empty((0, N_BRANCHES), bool), [[]] * 8)
+    start = evaluations()
     t = _grid(p, R7, P7, a, b, n_grid) if b > a else np.array([a])
     q, M = evaluate(p, R7, P7, t)
     t, q, M = _subdivide(p, R7, P7, t, q, M)
@@ -620,7 +672,7 @@ def scan(p: PandaParams, R7: np.ndarray, P7: np.ndarray, *, window=None, n_grid:
         starts = np.flatnonzero(np.concatenate([[True], cut[1:] != cut[:-1]]))
         stops = np.concatenate([starts[1:], [pts.size]]) - 1
         per[k] = [(float(pts[s]), float(pts[e])) for s, e in zip(starts, stops, strict=True)]
-    return Scan(t, q, ok, per)
+    return Scan(t, q, ok, per, evaluations() - start)
 
 
 def merge_intervals(ivs) -> list[tuple[float, float]]:

@@ -76,6 +76,8 @@ def library():
             lib.panda_atan2.restype = None
             lib.panda_prm_size.argtypes = []
             lib.panda_prm_size.restype = i32
+            lib.panda_evaluations.argtypes = []
+            lib.panda_evaluations.restype = ctypes.c_long
         _LIBRARY.append(lib)
     return _LIBRARY[0]
 
@@ -130,6 +132,14 @@ class CompiledSearch:
         self._w = np.ones(7)
         self._solve = lib.panda_solve
         self._nearest = lib.panda_nearest
+
+    def evaluations(self) -> int:
+        """Return how many q7 values the compiled code has evaluated on this thread (a work counter).
+
+        Every call of its ``point`` (the eight branches and margins at one q7) counts: the
+        grid, subdivisions, event and hidden-window searches, interval ends, nearest's searches.
+        """
+        return int(self._lib.panda_evaluations())
 
     def evaluate(self, R7: np.ndarray, P7: np.ndarray, t) -> tuple[np.ndarray, np.ndarray]:
         """Return (q (n, 8, 7), M (n, 8)) at q7 = t (n,), every angle computed.

@@ -224,6 +224,21 @@ static void elbow_at(const double *prm, const Pose *P, double t, int ie, Elbow *
     E->g[1] = E->w4y * E->wz;
 }
 
+/* intervals.chosen: per grid point (g->n flags, calloc'd; NULL out of memory) bit ie set where
+ * elbow ie is on its continuum (point() takes its arm plane of the largest margin: rows chosen
+ * among near-ties, not functions of q7, that bound nothing about their cells) */
+static unsigned char *chosen_flags(const double *prm, const Pose *P, const double *t, int n) {
+    unsigned char *f = calloc((size_t)(n > 0 ? n : 1), 1);
+    if (f && prm[PRM_ELBOW] > 0.0)
+        for (int i = 0; i < n; i++)
+            for (int ie = 0; ie < 2; ie++) {
+                Elbow E;
+                elbow_at(prm, P, t[i], ie, &E);
+                if (hypot(E.g[0], E.g[1]) < prm[PRM_ECONT]) f[i] |= (unsigned char)(1 << ie);
+            }
+    return f;
+}
+
 /* steps 4–6 for the arm plane cos ψ e1 + sin ψ e2 of elbow E: the rows (2 × 7, wrapped) of
  * the shoulder flips s = ±1 (closed_form._plane_rows) */
 static void plane_rows(const double *prm, const Pose *P, const Elbow *E, double psi, double *rows) {
@@ -411,7 +426,11 @@ static double corrected(const double *prm, const Pose *P, double *q, double t_re
  * smallest of all, of the same sign). With full = 0 a branch's angles are computed only
  * as far as its margin needs (q is then NaN-free only where M_b ≥ −skip); only ≥ 0
  * computes branch `only` alone. q: 8 × 7, M: 8. */
+/* the q7 values point() has computed on this thread (intervals.evaluations; panda_evaluations) */
+static __thread long EVALUATIONS;
+
 static void point(const double *prm, const Pose *P, double t, int full, int only, double *q, double *M) {
+    EVALUATIONS++;
     const double d3 = prm[0], a4 = prm[1], a5 = prm[2], d5 = prm[3], a7 = prm[4];
     const double K = prm[5], R4 = prm[6], phi4 = prm[7];
     const double *lo = prm + PRM_LO;
@@ -620,6 +639,11 @@ typedef struct {
     int *qi;           /* q row of each sorted point */
 } Grid;
 
+/* branch b at grid point i computed (M_b ≥ skip) and not chosen (chosen_flags f) */
+static inline int smooth_at(const Grid *g, const unsigned char *f, int i, int b, double skip) {
+    return g->M[8 * i + b] >= skip && !(f[i] >> (b / 4) & 1);
+}
+
 static int grid_reserve(Grid *g, int cap) {
     if (cap <= g->cap) return 1;
     double *t = realloc(g->t, (size_t)cap * sizeof(double));
@@ -765,12 +789,13 @@ static void turns(const Grid *g, double *d, double skip, const unsigned char *ex
 }
 
 /* how far the joints of branch b turn over cell c (points c, c + 1) away from their rate on
- * the neighbouring cells whose far point is computed, [rad]: max_j |d_c − d_n h_c / h_n|
+ * the neighbouring cells whose far point is computed and not chosen (f), [rad]: max_j |d_c − d_n h_c / h_n|
  * (h the cells' widths; rl = h_c / h_l and rr = h_c / h_r the cell's, used where h_n > 0);
  * without such a neighbour, max_j |d_c| */
-static double bend(const Grid *g, const double *d, int c, int b, double skip, double rl, double rr) {
+static double bend(const Grid *g, const unsigned char *f, const double *d, int c, int b, double skip, double rl,
+                   double rr) {
     double out = 0.0;
-    int left = c > 0 && g->M[8 * (c - 1) + b] >= skip, right = c + 2 < g->n && g->M[8 * (c + 2) + b] >= skip;
+    int left = c > 0 && smooth_at(g, f, c - 1, b, skip), right = c + 2 < g->n && smooth_at(g, f, c + 2, b, skip);
     const double *dc = d + 48 * c + 6 * b;
     if (!left && !right) {
         for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j]));
@@ -991,6 +1016,11 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B, const 
         for (int c = 0; c + 1 < n; c++)
             exam[c] = !fresh || fresh[c] || fresh[c + 1] || (c > 0 && fresh[c - 1]) || (c + 2 < n && fresh[c + 2]);
         turns(g, d, skip, exam);
+        unsigned char *cf = chosen_flags(prm, P, g->t, n);
+        if (!cf) {
+            free(d), free(exam), free(fresh);
+            return 0;
+        }
         for (int c = 0; c + 1 < n && okay; c++) {
             if (!exam[c]) continue;
             const double *M0 = g->M + 8 * c, *M1 = g->M + 8 * (c + 1);
@@ -1000,8 +1030,12 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B, const 
             for (int b = 0; b < 8; b++) {
                 int in0 = M0[b] >= skip, in1 = M1[b] >= skip;
                 double v = 0.0;
-                if (in0 && in1) v = bend(g, d, c, b, skip, rl, rr);
-                else if ((in0 || in1) && isfinite(M0[b]) && isfinite(M1[b])) v = fabs(M1[b] - M0[b]);
+                if (in0 && in1) { /* a chosen end has no bend to measure */
+                    if (smooth_at(g, cf, c, b, skip) && smooth_at(g, cf, c + 1, b, skip))
+                        v = bend(g, cf, d, c, b, skip, rl, rr);
+                } else if ((in0 || in1) && isfinite(M0[b]) && isfinite(M1[b])) {
+                    v = fabs(M1[b] - M0[b]);
+                }
                 /* only a branch that can raise the cell's pieces is asked whether nearest prunes it */
                 if (v > jump && v > smooth && !pruned_by(prm, g, c, b, B, in0 && in1 ? d + 48 * c + 6 * b : NULL, v))
                     jump = v;
@@ -1014,6 +1048,7 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B, const 
         }
         free(d);
         free(exam);
+        free(cf);
         free(fresh);
         fresh = NULL;
         int n_add = add.n;
@@ -1144,15 +1179,15 @@ static int hidden_point(const double *prm, const Pose *P, double a, double b, in
 }
 
 /* the rates |Δq_j| / h [rad/rad] of the joints q1…q6 of each branch over each cell whose ends
- * are both computed (M_b ≥ skip), into rate ((n − 1) × 48; 0 elsewhere), and the fastest of
- * each branch's six into top ((n − 1) × 8) */
-static void cell_rates(const Grid *g, double skip, double *rate, double *top) {
+ * are both computed and not chosen (smooth_at), into rate ((n − 1) × 48; 0 elsewhere), and the
+ * fastest of each branch's six into top ((n − 1) × 8) */
+static void cell_rates(const Grid *g, const unsigned char *f, double skip, double *rate, double *top) {
     for (int c = 0; c + 1 < g->n; c++) {
         double h = g->t[c + 1] - g->t[c];
-        const double *q0 = g->q + 56 * g->qi[c], *q1 = g->q + 56 * g->qi[c + 1], *M0 = g->M + 8 * c;
+        const double *q0 = g->q + 56 * g->qi[c], *q1 = g->q + 56 * g->qi[c + 1];
         for (int b = 0; b < 8; b++) {
             double r = 0.0, *rc = rate + 48 * c + 6 * b;
-            if (h > 0.0 && M0[b] >= skip && M0[8 + b] >= skip) {
+            if (h > 0.0 && smooth_at(g, f, c, b, skip) && smooth_at(g, f, c + 1, b, skip)) {
                 const double *x0 = q0 + 7 * b, *x1 = q1 + 7 * b;
                 for (int j = 0; j < 6; j++) r = dmax(r, rc[j] = fabs(wrap_turn(x1[j] - x0[j])) / h);
             } else {
@@ -1163,20 +1198,21 @@ static void cell_rates(const Grid *g, double skip, double *rate, double *top) {
     }
 }
 
-/* intervals._window_span: where in cell c (ends computed, M_b of one sign at both) M_b of
- * branch b can take the other sign, each joint's margin δ_j moving at most L_j = rate_safety ×
- * its fastest chord rate over the cell and its computed neighbours. A window (M_b < 0 at
+/* intervals._window_span: where in cell c (ends computed and not chosen, M_b of one sign at
+ * both) M_b of branch b can take the other sign, each joint's margin δ_j moving at most L_j =
+ * rate_safety × its fastest chord rate over the cell and its neighbours (far point computed, not
+ * chosen: smooth_at with the flags f). A window (M_b < 0 at
  * both ends) needs every δ_j ≥ 0: δ_j(t0) < 0 puts it after t0 + |δ_j(t0)|/L_j, δ_j(t1) < 0
  * before t1 − |δ_j(t1)|/L_j, and a negative reach or ψ term at both ends (their events are
  * grid points, so their signs hold over a cell) rules it out; a gap (M_b ≥ 0 at both) needs
  * one δ_j below 0: δ_j(t0) + δ_j(t1) < L_j h. Returns 1 with the span [*lo, *hi] to search
  * and the largest L_j in *lip, else 0. */
-static int window_span(const double *prm, const Grid *g, const double *rate, int c, int b, double *lo, double *hi,
-                       double *lip) {
+static int window_span(const double *prm, const Grid *g, const unsigned char *f, const double *rate, int c, int b,
+                       double *lo, double *hi, double *lip) {
     double skip = -prm[PRM_SKIP], t0 = g->t[c], t1 = g->t[c + 1], h = t1 - t0;
     double m0 = g->M[8 * c + b], m1 = g->M[8 * (c + 1) + b];
     const double *x0 = g->q + 56 * g->qi[c] + 7 * b, *x1 = g->q + 56 * g->qi[c + 1] + 7 * b;
-    int left = c > 0 && g->M[8 * (c - 1) + b] >= skip, right = c + 2 < g->n && g->M[8 * (c + 2) + b] >= skip;
+    int left = c > 0 && smooth_at(g, f, c - 1, b, skip), right = c + 2 < g->n && smooth_at(g, f, c + 2, b, skip);
     double a = t0, e = t1, L = 0.0, j0 = INFINITY, j1 = INFINITY;
     int gap = 0;
     for (int j = 0; j < 6; j++) {
@@ -1233,33 +1269,38 @@ static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out, con
             if (hidden_point(prm, P, ta, tb, b, sign, lip, &x) && !vec_push(out, x)) return 0;
         }
     }
-    /* every cell whose ends have one feasibility, with every joint computed at both, where M_b
-     * can take the other sign by the joints' rates (window_span): the extremum test above reads
-     * M_b's own chords, which miss a window between two terms (a tent: one joint leaving its
-     * limit while another reaches one) */
+    /* every cell whose ends have one feasibility, with every joint computed at both and no chosen
+     * row, where M_b can take the other sign by the joints' rates (window_span): the extremum test
+     * above reads M_b's own chords, which miss a window between two terms (a tent: one joint
+     * leaving its limit while another reaches one) */
     double skip = -prm[PRM_SKIP], *rate = malloc((size_t)(m - 1) * 56 * sizeof(double)), *top = rate + 48 * (m - 1);
-    if (!rate) return 0;
-    cell_rates(g, skip, rate, top);
-    for (int c = 0; c + 1 < m; c++) {
+    unsigned char *f = chosen_flags(prm, P, g->t, m);
+    if (!rate || !f) {
+        free(rate), free(f);
+        return 0;
+    }
+    cell_rates(g, f, skip, rate, top);
+    int okay = 1;
+    for (int c = 0; c + 1 < m && okay; c++) {
         double h = g->t[c + 1] - g->t[c];
-        for (int b = 0; b < 8; b++) {
+        for (int b = 0; b < 8 && okay; b++) {
             double m0 = g->M[8 * c + b], m1 = g->M[8 * (c + 1) + b], lo, hi, lip, x;
-            if (!(m0 >= skip && m1 >= skip) || ((m0 >= 0) != (m1 >= 0)) || !(h > 0.0)) continue;
+            if (!(smooth_at(g, f, c, b, skip) && smooth_at(g, f, c + 1, b, skip)) || ((m0 >= 0) != (m1 >= 0)) ||
+                !(h > 0.0))
+                continue;
             /* first the fastest joint's rate alone: a window (gap) needs (M0 + M1 ± L h)/2 ≥ 0 (< 0) */
             double r = top[8 * c + b];
-            if (c > 0 && g->M[8 * (c - 1) + b] >= skip) r = dmax(r, top[8 * (c - 1) + b]);
-            if (c + 2 < m && g->M[8 * (c + 2) + b] >= skip) r = dmax(r, top[8 * (c + 1) + b]);
+            if (c > 0 && smooth_at(g, f, c - 1, b, skip)) r = dmax(r, top[8 * (c - 1) + b]);
+            if (c + 2 < m && smooth_at(g, f, c + 2, b, skip)) r = dmax(r, top[8 * (c + 1) + b]);
             if ((m0 < 0 ? m0 + m1 : -(m0 + m1)) + prm[PRM_RATE] * r * h < 0.0) continue;
-            if (!window_span(prm, g, rate, c, b, &lo, &hi, &lip)) continue;
+            if (!window_span(prm, g, f, rate, c, b, &lo, &hi, &lip)) continue;
             if (B && pruned(prm, g, c, b, B)) continue;
-            if (hidden_point(prm, P, lo, hi, b, m0 < 0 ? 1.0 : -1.0, lip, &x) && !vec_push(out, x)) {
-                free(rate);
-                return 0;
-            }
+            if (hidden_point(prm, P, lo, hi, b, m0 < 0 ? 1.0 : -1.0, lip, &x)) okay = vec_push(out, x);
         }
     }
     free(rate);
-    return 1;
+    free(f);
+    return okay;
 }
 
 /* M_br at q7 = t, and where ≥ 0 branch br's row (7) into row */
@@ -2201,3 +2242,6 @@ void panda_atan2(int n, const double *y, const double *x, double *out) {
 }
 
 int panda_prm_size(void) { return PRM_SIZE; }
+
+/* the q7 values point() has computed on the calling thread so far (a work counter) */
+long panda_evaluations(void) { return EVALUATIONS; }
