@@ -16,7 +16,9 @@ there whose row Pinocchio's forward kinematics confirms (1e-9, within the limits
 intervals; and every q7 sampled in a returned interval (its ends and 15 between) has a solution
 that reproduces T by Pinocchio's forward kinematics within the limits. The work is bounded by
 the compiled search's evaluation counter, and the NumPy reference's (``Scan.evaluations``) on
-the pose above, never by a timing.
+the pose above, never by a timing. The band's cells are not searched for windows, so where the
+scan meets it (always at q4 = 0: ψ exists there only on the continuum) the intervals are marked
+approximate.
 """
 
 import re
@@ -106,6 +108,8 @@ def test_intervals_at_the_elbow_continuum_bounded_and_checked(arms, name, u, q4)
     work = ik._c.evaluations() - before
     assert work <= _EVALUATIONS, (work, q.tolist())
     _check_intervals(ik, q, ivs)
+    if q4 == 0.0:
+        assert getattr(ivs, "approximate", False), q.tolist()
 
 
 def test_the_reference_at_the_elbow_continuum_is_bounded_and_agrees(arms):
@@ -119,11 +123,13 @@ def test_the_reference_at_the_elbow_continuum_is_bounded_and_agrees(arms):
     T = ik.arm.fk(q)
     sc = ik.reference().scan(T)
     assert sc.evaluations <= _REFERENCE_EVALUATIONS, sc.evaluations
+    assert sc.approximate
     ivs = sc.intervals()
     _check_intervals(ik, q, ivs)
     if ik.compiled:
         before = ik._c.evaluations()
         compiled = ik.intervals(T)
         assert ik._c.evaluations() - before <= _EVALUATIONS
+        assert compiled.approximate and "continuum" in compiled.source
         a, b = np.array(compiled), np.array(ivs)
         assert a.shape == b.shape and np.abs(a - b).max() <= 1e-9, (compiled, ivs)

@@ -160,7 +160,9 @@ class Scan:
     points; not the refined interval ends), ``q`` (m, 8, 7), ``ok`` (m, 8) feasibility,
     ``branch_intervals`` eight lists of (lo, hi), ``evaluations`` the q7 values at which
     :func:`evaluate` computed the branches (the scan's work: grid, subdivisions, searches and
-    bisections).
+    bisections); ``approximate`` True when a cell with a branch live at both ends has a
+    :func:`chosen` row at one (the elbow's continuum): its window search was passed over, so a
+    gap or window inside it is not ruled out.
     """
 
     theta: np.ndarray
@@ -168,6 +170,7 @@ class Scan:
     ok: np.ndarray
     branch_intervals: list[list[tuple[float, float]]] = field(default_factory=list)
     evaluations: int = 0
+    approximate: bool = False
 
     def intervals(self) -> list[tuple[float, float]]:
         """Union of the branches' intervals (q7 values with at least one solution)."""
@@ -672,7 +675,10 @@ def scan(p: PandaParams, R7: np.ndarray, P7: np.ndarray, *, window=None, n_grid:
         starts = np.flatnonzero(np.concatenate([[True], cut[1:] != cut[:-1]]))
         stops = np.concatenate([starts[1:], [pts.size]]) - 1
         per[k] = [(float(pts[s]), float(pts[e])) for s, e in zip(starts, stops, strict=True)]
-    return Scan(t, q, ok, per, evaluations() - start)
+    live = M >= -SKIP
+    ch = chosen(p, R7, P7, t)
+    passed = bool(np.any(live[:-1] & live[1:] & (ch[:-1] | ch[1:])))
+    return Scan(t, q, ok, per, evaluations() - start, passed)
 
 
 def merge_intervals(ivs) -> list[tuple[float, float]]:

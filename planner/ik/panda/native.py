@@ -209,10 +209,10 @@ class CompiledSearch:
         return ok.view(bool)
 
     def scan(self, T: np.ndarray, a: float, b: float, n_grid: int, *, pose_tol: float = -1.0):
-        """Return the eight branches' feasible q7 intervals of T (4, 4) within [a, b].
+        """Return (the eight branches' feasible q7 intervals of T (4, 4) within [a, b], approximate).
 
-        The intervals are lists of (lo, hi); None when ``pose_tol`` ≥ 0 and T is not a rigid
-        transform at it.
+        The intervals are lists of (lo, hi), ``approximate`` as :attr:`.intervals.Scan.approximate`;
+        None when ``pose_tol`` ≥ 0 and T is not a rigid transform at it.
         """
         T = np.ascontiguousarray(T, dtype=float)
         cap = _IV_CAP
@@ -226,10 +226,10 @@ class CompiledSearch:
                 raise MemoryError("the compiled q7 search ran out of memory")
             if status == -3:
                 return None
-            if status == 0:
+            if status in (0, 1):
                 break
             cap = int(n_iv.max())
-        return [[(float(x), float(y)) for x, y in iv[k, : n_iv[k]]] for k in range(8)]
+        return [[(float(x), float(y)) for x, y in iv[k, : n_iv[k]]] for k in range(8)], status == 1
 
     def nearest(
         self,

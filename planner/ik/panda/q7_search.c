@@ -2120,6 +2120,23 @@ void panda_eval(const double *prm, const double *R7, const double *P7, int n, co
 /* PandaIK.scan's intervals for pose T within [a, b]: iv (8 × cap × 2), counts n_iv (8).
  * Returns 0, -2 when cap is too small (n_iv then holds the counts), -1 out of memory, -3
  * when pose_tol ≥ 0 and T fails is_pose at that tolerance. */
+/* intervals.Scan.approximate: a cell of the final grid with branch b computed at both ends and a
+ * chosen row at one (its window search passed over); −1 out of memory */
+static int passed_over(const double *prm, const Pose *P, const Grid *g) {
+    if (!(prm[PRM_ELBOW] > 0.0)) return 0;
+    unsigned char *f = chosen_flags(prm, P, g->t, g->n);
+    if (!f) return -1;
+    double skip = -prm[PRM_SKIP];
+    int out = 0;
+    for (int c = 0; c + 1 < g->n && !out; c++)
+        for (int b = 0; b < 8 && !out; b++)
+            out = g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip && ((f[c] | f[c + 1]) >> (b / 4) & 1);
+    free(f);
+    return out;
+}
+
+/* the scan's intervals: status 0, or 1 when approximate (passed_over), −1 out of memory, −2 when
+ * a branch has more than cap intervals (n_iv says how many), −3 when T is not a pose at pose_tol */
 int panda_scan(const double *prm, const double *T, double a, double b, int n_grid, double pose_tol, int cap,
                double *iv, int *n_iv) {
     if (pose_tol >= 0 && !is_pose(T, pose_tol)) return -3;
@@ -2135,9 +2152,11 @@ int panda_scan(const double *prm, const double *T, double a, double b, int n_gri
         n_iv[br] = sc.niv[br];
         if (sc.niv[br] > cap) status = -2;
     }
-    if (status == 0)
+    if (status == 0) {
         for (int br = 0; br < 8; br++)
             memcpy(iv + (size_t)2 * cap * br, sc.iv + (size_t)2 * sc.cap_iv * br, (size_t)2 * sc.niv[br] * sizeof(double));
+        status = passed_over(prm, &P, &sc.g);
+    }
     scan_free(&sc);
     return status;
 }

@@ -210,10 +210,17 @@ class PandaIK:
 
     def _branch_intervals(self, T) -> list[list[tuple[float, float]]]:
         """Return the eight branches' intervals of a validated pose T."""
+        return self._scan_intervals(T)[0]
+
+    def _scan_intervals(self, T) -> tuple[list[list[tuple[float, float]]], bool]:
+        """Return the eight branches' intervals of a validated pose T and :attr:`Scan.approximate`."""
         if self._c is not None:
-            return self._c.scan(np.ascontiguousarray(T), float(self.lower[6]), float(self.upper[6]), N_GRID)
+            out = self._c.scan(np.ascontiguousarray(T), float(self.lower[6]), float(self.upper[6]), N_GRID)
+            assert out is not None  # T is not tested (pose_tol < 0)
+            return out
         R7, P7 = flange(self.params, T)
-        return scan(self.params, R7, P7).branch_intervals
+        sc = scan(self.params, R7, P7)
+        return sc.branch_intervals, sc.approximate
 
     def intervals(
         self, T, *, branch: int | None = None, collision=None, **options
@@ -227,6 +234,12 @@ class PandaIK:
         With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), only the
         parameters whose solution is also collision-free on the exact model (clearance ≥ its
         margin): :func:`planner.ik.collision_free.intervals` (``options`` go to it).
+
+        Next to the elbow's continuum (pybullet's q4 upper limit 0, at q4 = 0) the arm plane is
+        chosen per q7 over a band of ~2e-9 rad, whose cells are not searched for windows
+        (:mod:`.intervals`, "chosen rows"): the list is then an
+        :class:`~planner.ik.near.ApproximateIntervals` (``approximate`` True). Every q7 inside
+        an interval still has checked solutions.
         """
         if collision is not None:
             from planner.ik.collision_free import intervals
@@ -235,14 +248,14 @@ class PandaIK:
         integer = isinstance(branch, (int, np.integer)) and not isinstance(branch, bool)
         if branch is not None and not (integer and 0 <= int(branch) < N_BRANCHES):
             raise InvalidInput(f"branch must be an integer in 0…7 (or None for all), got {branch!r}")
-        per = None
+        out = None
         if self._c is not None and _plain(T, (4, 4)):  # C tests T as as_pose does
-            per = self._c.scan(T, float(self.lower[6]), float(self.upper[6]), N_GRID, pose_tol=_POSE_TOL)
-        if per is None:
-            per = self._branch_intervals(as_pose(T, "T", bound=MAX_MAGNITUDE))
-        if branch is None:
-            return merge_intervals([iv for ivs in per for iv in ivs])
-        return list(per[int(branch)])
+            out = self._c.scan(T, float(self.lower[6]), float(self.upper[6]), N_GRID, pose_tol=_POSE_TOL)
+        if out is None:
+            out = self._scan_intervals(as_pose(T, "T", bound=MAX_MAGNITUDE))
+        per, approximate = out
+        ivs = merge_intervals([iv for ivs in per for iv in ivs]) if branch is None else list(per[int(branch)])
+        return _marked(ivs) if approximate else ivs
 
     def solve_all(self, T, *, per_interval: int = 9, collision=None) -> np.ndarray:
         """Feasible solutions spread over every interval of every branch: (m, 7).
@@ -638,6 +651,15 @@ class PandaIK:
             "hand pose reachable only outside the joint limits: the least-violating solution "
             f"(q7 = {np.degrees(t[i]):.2f}°, branch {b}) exceeds " + ", ".join(parts)
         )
+
+
+def _marked(ivs: list) -> list:
+    """Return ivs as :class:`~planner.ik.near.ApproximateIntervals`: the scan met the elbow's continuum."""
+    from planner.ik.near import ApproximateIntervals  # here: planner.ik.near imports this package
+
+    out = ApproximateIntervals(ivs)
+    out.source = "closed form at the elbow's continuum (q4 = 0): arm planes chosen per q7, cells not searched"
+    return out
 
 
 def _plain(x, shape: tuple[int, ...]) -> bool:
