@@ -79,22 +79,25 @@ A zero-width interval (a, a) is an isolated feasible point.
 **What is proved, and what is not.** The reach events are closed-form roots; a ψ event, an
 interval end and a hidden window found are brackets of a change of sign of M_b refined by
 bisection (to 1e-13 rad); every solution returned passes the answer check (forward
-kinematics and limits). Not proved: that a cell whose two ends have the same feasibility, and
-which the hidden-window test passes over, holds no window or gap. That test takes M_b's slope
-over the cell as ``_RATE_SAFETY`` = 2 × the fastest chord rate |Δq_j| / h of its joints over
-the cell and its live neighbours: a rate measured on the grid, not a bound of dq_j/dq7. It
-fails where a joint turns faster inside a cell than twice its chords say, which is next to
-the singular sets (a reach or ψ event, where the joints move as √|q7 − event|, a shoulder or
-elbow event, where they turn by π over ε/k); there the event points (√- and tan-spaced) are
-added so that the chords resolve the turn, and the subdivision splits cells whose chords bend.
-The nearest search's pruning (:mod:`.native`: a cell's lower bound of D takes each joint
-within 0.05 rad plus the cell's bend of its chord) rests on the same smoothness. A miss is
-safe in one direction only: an interval left out or a nearer solution not found, never a
-wrong one (each answer is checked); the tests measure it against dense scans of q7 (4001
-points per branch) across the families. A proof would bound |dq_j/dq7| ≤ ‖J₇‖ / σ_min(J₁…₆)
-over the cell (implicit function theorem at fixed pose), with σ_min over the cell bounded
-below from its value at an end by Weyl's inequality and a Lipschitz constant of J in q; that
-bound blows up at exactly the singular sets the events refine, and is not implemented.
+kinematics and limits). Not proved: that a cell whose two ends have the same feasibility,
+and which the hidden-window test passes over, holds no window or gap. That test takes M_b's
+slope over the cell as ``_RATE_SAFETY`` = 2 × the fastest chord rate |Δq_j| / h of its
+joints over the cell and its live neighbours: a rate measured on the grid, not a bound of
+dq_j/dq7. It fails where a joint turns faster inside a cell than twice its chords say, which
+is next to the singular sets (a reach or ψ event, where the joints move as √|q7 − event|, a
+shoulder or elbow event, where they turn by π over ε/k); there the event points (√- and
+tan-spaced) are added so that the chords resolve the turn, and the subdivision splits cells
+whose chords bend. The nearest search's pruning (:mod:`.native`: a cell's lower bound of D
+takes each joint within 0.05 rad plus the cell's bend of its chord) rests on the same
+smoothness. Cells with a chosen row (the elbow's continuum) are not searched by the joints'
+rates at all: a scan with such a cell live at both ends says so (``Scan.approximate``;
+``PandaIK.intervals`` returns its list as an ``ApproximateIntervals``). A miss is safe in
+one direction only: an interval left out or a nearer solution not found, never a wrong one
+(each answer is checked); the tests measure it against dense scans of q7 (4001 points per
+branch) across the families. A proof would bound |dq_j/dq7| ≤ ‖J₇‖ / σ_min(J₁…₆) over the
+cell (implicit function theorem at fixed pose), with σ_min over the cell bounded below from
+its value at an end by Weyl's inequality and a Lipschitz constant of J in q; that bound
+blows up at exactly the singular sets the events refine, and is not implemented.
 """
 
 from __future__ import annotations
