@@ -309,8 +309,7 @@ def test_nearest_singular_shoulder_at_the_q7_limit_corner(hand_ik, q5):
     """
     q = np.array([-2.8973, 0.0, 0.0, -3.0718, q5, -0.0175, -2.8973])
     q_ref = q + 0.5 * np.eye(7)[6]
-    assert hand_ik.compiled
-    s_c = _check_nearest(hand_ik, q, q_ref)
+    s_c = _check_nearest(_compiled(hand_ik), q, q_ref)
     s_r = _check_nearest(hand_ik.reference(), q, q_ref)
     assert np.abs(s_c - s_r).max() <= 1e-8
 
