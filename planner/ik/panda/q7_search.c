@@ -224,21 +224,6 @@ static void elbow_at(const double *prm, const Pose *P, double t, int ie, Elbow *
     E->g[1] = E->w4y * E->wz;
 }
 
-/* intervals.chosen: per grid point (g->n flags, calloc'd; NULL out of memory) bit ie set where
- * elbow ie is on its continuum (point() takes its arm plane of the largest margin: rows chosen
- * among near-ties, not functions of q7, that bound nothing about their cells) */
-static unsigned char *chosen_flags(const double *prm, const Pose *P, const double *t, int n) {
-    unsigned char *f = calloc((size_t)(n > 0 ? n : 1), 1);
-    if (f && prm[PRM_ELBOW] > 0.0)
-        for (int i = 0; i < n; i++)
-            for (int ie = 0; ie < 2; ie++) {
-                Elbow E;
-                elbow_at(prm, P, t[i], ie, &E);
-                if (hypot(E.g[0], E.g[1]) < prm[PRM_ECONT]) f[i] |= (unsigned char)(1 << ie);
-            }
-    return f;
-}
-
 /* steps 4–6 for the arm plane cos ψ e1 + sin ψ e2 of elbow E: the rows (2 × 7, wrapped) of
  * the shoulder flips s = ±1 (closed_form._plane_rows) */
 static void plane_rows(const double *prm, const Pose *P, const Elbow *E, double psi, double *rows) {
@@ -425,12 +410,16 @@ static double corrected(const double *prm, const Pose *P, double *q, double t_re
  * and M_b is the smallest of those up to the first below −skip (an upper bound of the
  * smallest of all, of the same sign). With full = 0 a branch's angles are computed only
  * as far as its margin needs (q is then NaN-free only where M_b ≥ −skip); only ≥ 0
- * computes branch `only` alone. q: 8 × 7, M: 8. */
+ * computes branch `only` alone. q: 8 × 7, M: 8. With chosen non-NULL, bit ie of *chosen is set
+ * where elbow ie is on its continuum (intervals.chosen: its arm plane taken of the largest margin,
+ * rows chosen among near-ties, not functions of q7; read only where M_b ≥ −skip). */
 /* the q7 values point() has computed on this thread (intervals.evaluations; panda_evaluations) */
 static __thread long EVALUATIONS;
 
-static void point(const double *prm, const Pose *P, double t, int full, int only, double *q, double *M) {
+static void point_chosen(const double *prm, const Pose *P, double t, int full, int only, double *q, double *M,
+                         unsigned char *chosen) {
     EVALUATIONS++;
+    if (chosen) *chosen = 0;
     const double d3 = prm[0], a4 = prm[1], a5 = prm[2], d5 = prm[3], a7 = prm[4];
     const double K = prm[5], R4 = prm[6], phi4 = prm[7];
     const double *lo = prm + PRM_LO;
@@ -488,6 +477,7 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
         /* on the elbow's continuum the arm plane is free: per flip the plane of the largest margin */
         int free_plane = prm[PRM_ELBOW] > 0.0 && hypot(w4x * hn, w4y * wz) < prm[PRM_ECONT];
         if (free_plane) t_psi = 1.0 + rtol;
+        if (free_plane && chosen) *chosen |= (unsigned char)(1 << ie);
         double m_p = m_e;
         int stop_p = stop_e;
         if (!stop_p) {
@@ -592,6 +582,10 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
     }
 }
 
+static inline void point(const double *prm, const Pose *P, double t, int full, int only, double *q, double *M) {
+    point_chosen(prm, P, t, full, only, q, M, NULL);
+}
+
 /* ---------------------------------------------------------------- reach events */
 
 /* intervals.reach_events: q7 of the closed-form events inside (a, b) into ev (the count
@@ -637,11 +631,12 @@ typedef struct {
     int n, cap;
     double *t, *M, *q; /* t (n), M (n × 8) sorted by t; q (n × 56) in the order evaluated */
     int *qi;           /* q row of each sorted point */
+    unsigned char *ch; /* point_chosen's flags of each q row */
 } Grid;
 
-/* branch b at grid point i computed (M_b ≥ skip) and not chosen (chosen_flags f) */
-static inline int smooth_at(const Grid *g, const unsigned char *f, int i, int b, double skip) {
-    return g->M[8 * i + b] >= skip && !(f[i] >> (b / 4) & 1);
+/* branch b at grid point i computed (M_b ≥ skip) and not chosen (point_chosen) */
+static inline int smooth_at(const Grid *g, int i, int b, double skip) {
+    return g->M[8 * i + b] >= skip && !(g->ch[g->qi[i]] >> (b / 4) & 1);
 }
 
 static int grid_reserve(Grid *g, int cap) {
@@ -658,6 +653,9 @@ static int grid_reserve(Grid *g, int cap) {
     int *qi = realloc(g->qi, (size_t)cap * sizeof(int));
     if (!qi) return 0;
     g->qi = qi;
+    unsigned char *ch = realloc(g->ch, (size_t)cap);
+    if (!ch) return 0;
+    g->ch = ch;
     g->cap = cap;
     return 1;
 }
@@ -687,7 +685,7 @@ static int grid_merge(const double *prm, const Pose *P, Grid *g, const double *v
         } else {
             g->t[out] = v[k];
             g->qi[out] = n + k;
-            point(prm, P, v[k], 0, -1, g->q + 56 * (n + k), g->M + 8 * out);
+            point_chosen(prm, P, v[k], 0, -1, g->q + 56 * (n + k), g->M + 8 * out, g->ch + n + k);
             k--;
         }
         out--;
@@ -762,7 +760,7 @@ static int build_grid(const double *prm, const Pose *P, double a, double b, int 
     g->n = m;
     for (int i = 0; i < m; i++) {
         g->qi[i] = i;
-        point(prm, P, g->t[i], 0, -1, g->q + 56 * i, g->M + 8 * i);
+        point_chosen(prm, P, g->t[i], 0, -1, g->q + 56 * i, g->M + 8 * i, g->ch + i);
     }
     return 1;
 }
@@ -789,13 +787,12 @@ static void turns(const Grid *g, double *d, double skip, const unsigned char *ex
 }
 
 /* how far the joints of branch b turn over cell c (points c, c + 1) away from their rate on
- * the neighbouring cells whose far point is computed and not chosen (f), [rad]: max_j |d_c − d_n h_c / h_n|
+ * the neighbouring cells whose far point is computed and not chosen (smooth_at), [rad]: max_j |d_c − d_n h_c / h_n|
  * (h the cells' widths; rl = h_c / h_l and rr = h_c / h_r the cell's, used where h_n > 0);
  * without such a neighbour, max_j |d_c| */
-static double bend(const Grid *g, const unsigned char *f, const double *d, int c, int b, double skip, double rl,
-                   double rr) {
+static double bend(const Grid *g, const double *d, int c, int b, double skip, double rl, double rr) {
     double out = 0.0;
-    int left = c > 0 && smooth_at(g, f, c - 1, b, skip), right = c + 2 < g->n && smooth_at(g, f, c + 2, b, skip);
+    int left = c > 0 && smooth_at(g, c - 1, b, skip), right = c + 2 < g->n && smooth_at(g, c + 2, b, skip);
     const double *dc = d + 48 * c + 6 * b;
     if (!left && !right) {
         for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j]));
@@ -963,7 +960,7 @@ static int build_grid_pruned(const double *prm, const Pose *P, double a, double 
         }
         g->t[kept] = g->t[i];
         g->qi[kept] = kept;
-        point(prm, P, g->t[kept], 0, -1, g->q + 56 * kept, g->M + 8 * kept);
+        point_chosen(prm, P, g->t[kept], 0, -1, g->q + 56 * kept, g->M + 8 * kept, g->ch + kept);
         kept++;
     }
     g->n = kept;
@@ -1016,11 +1013,6 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B, const 
         for (int c = 0; c + 1 < n; c++)
             exam[c] = !fresh || fresh[c] || fresh[c + 1] || (c > 0 && fresh[c - 1]) || (c + 2 < n && fresh[c + 2]);
         turns(g, d, skip, exam);
-        unsigned char *cf = chosen_flags(prm, P, g->t, n);
-        if (!cf) {
-            free(d), free(exam), free(fresh);
-            return 0;
-        }
         for (int c = 0; c + 1 < n && okay; c++) {
             if (!exam[c]) continue;
             const double *M0 = g->M + 8 * c, *M1 = g->M + 8 * (c + 1);
@@ -1031,8 +1023,7 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B, const 
                 int in0 = M0[b] >= skip, in1 = M1[b] >= skip;
                 double v = 0.0;
                 if (in0 && in1) { /* a chosen end has no bend to measure */
-                    if (smooth_at(g, cf, c, b, skip) && smooth_at(g, cf, c + 1, b, skip))
-                        v = bend(g, cf, d, c, b, skip, rl, rr);
+                    if (smooth_at(g, c, b, skip) && smooth_at(g, c + 1, b, skip)) v = bend(g, d, c, b, skip, rl, rr);
                 } else if ((in0 || in1) && isfinite(M0[b]) && isfinite(M1[b])) {
                     v = fabs(M1[b] - M0[b]);
                 }
@@ -1048,7 +1039,6 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B, const 
         }
         free(d);
         free(exam);
-        free(cf);
         free(fresh);
         fresh = NULL;
         int n_add = add.n;
@@ -1181,13 +1171,13 @@ static int hidden_point(const double *prm, const Pose *P, double a, double b, in
 /* the rates |Δq_j| / h [rad/rad] of the joints q1…q6 of each branch over each cell whose ends
  * are both computed and not chosen (smooth_at), into rate ((n − 1) × 48; 0 elsewhere), and the
  * fastest of each branch's six into top ((n − 1) × 8) */
-static void cell_rates(const Grid *g, const unsigned char *f, double skip, double *rate, double *top) {
+static void cell_rates(const Grid *g, double skip, double *rate, double *top) {
     for (int c = 0; c + 1 < g->n; c++) {
         double h = g->t[c + 1] - g->t[c];
         const double *q0 = g->q + 56 * g->qi[c], *q1 = g->q + 56 * g->qi[c + 1];
         for (int b = 0; b < 8; b++) {
             double r = 0.0, *rc = rate + 48 * c + 6 * b;
-            if (h > 0.0 && smooth_at(g, f, c, b, skip) && smooth_at(g, f, c + 1, b, skip)) {
+            if (h > 0.0 && smooth_at(g, c, b, skip) && smooth_at(g, c + 1, b, skip)) {
                 const double *x0 = q0 + 7 * b, *x1 = q1 + 7 * b;
                 for (int j = 0; j < 6; j++) r = dmax(r, rc[j] = fabs(wrap_turn(x1[j] - x0[j])) / h);
             } else {
@@ -1201,18 +1191,18 @@ static void cell_rates(const Grid *g, const unsigned char *f, double skip, doubl
 /* intervals._window_span: where in cell c (ends computed and not chosen, M_b of one sign at
  * both) M_b of branch b can take the other sign, each joint's margin δ_j moving at most L_j =
  * rate_safety × its fastest chord rate over the cell and its neighbours (far point computed, not
- * chosen: smooth_at with the flags f). A window (M_b < 0 at
+ * chosen: smooth_at). A window (M_b < 0 at
  * both ends) needs every δ_j ≥ 0: δ_j(t0) < 0 puts it after t0 + |δ_j(t0)|/L_j, δ_j(t1) < 0
  * before t1 − |δ_j(t1)|/L_j, and a negative reach or ψ term at both ends (their events are
  * grid points, so their signs hold over a cell) rules it out; a gap (M_b ≥ 0 at both) needs
  * one δ_j below 0: δ_j(t0) + δ_j(t1) < L_j h. Returns 1 with the span [*lo, *hi] to search
  * and the largest L_j in *lip, else 0. */
-static int window_span(const double *prm, const Grid *g, const unsigned char *f, const double *rate, int c, int b,
-                       double *lo, double *hi, double *lip) {
+static int window_span(const double *prm, const Grid *g, const double *rate, int c, int b, double *lo, double *hi,
+                       double *lip) {
     double skip = -prm[PRM_SKIP], t0 = g->t[c], t1 = g->t[c + 1], h = t1 - t0;
     double m0 = g->M[8 * c + b], m1 = g->M[8 * (c + 1) + b];
     const double *x0 = g->q + 56 * g->qi[c] + 7 * b, *x1 = g->q + 56 * g->qi[c + 1] + 7 * b;
-    int left = c > 0 && smooth_at(g, f, c - 1, b, skip), right = c + 2 < g->n && smooth_at(g, f, c + 2, b, skip);
+    int left = c > 0 && smooth_at(g, c - 1, b, skip), right = c + 2 < g->n && smooth_at(g, c + 2, b, skip);
     double a = t0, e = t1, L = 0.0, j0 = INFINITY, j1 = INFINITY;
     int gap = 0;
     for (int j = 0; j < 6; j++) {
@@ -1274,32 +1264,26 @@ static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out, con
      * above reads M_b's own chords, which miss a window between two terms (a tent: one joint
      * leaving its limit while another reaches one) */
     double skip = -prm[PRM_SKIP], *rate = malloc((size_t)(m - 1) * 56 * sizeof(double)), *top = rate + 48 * (m - 1);
-    unsigned char *f = chosen_flags(prm, P, g->t, m);
-    if (!rate || !f) {
-        free(rate), free(f);
-        return 0;
-    }
-    cell_rates(g, f, skip, rate, top);
+    if (!rate) return 0;
+    cell_rates(g, skip, rate, top);
     int okay = 1;
     for (int c = 0; c + 1 < m && okay; c++) {
         double h = g->t[c + 1] - g->t[c];
         for (int b = 0; b < 8 && okay; b++) {
             double m0 = g->M[8 * c + b], m1 = g->M[8 * (c + 1) + b], lo, hi, lip, x;
-            if (!(smooth_at(g, f, c, b, skip) && smooth_at(g, f, c + 1, b, skip)) || ((m0 >= 0) != (m1 >= 0)) ||
-                !(h > 0.0))
+            if (!(smooth_at(g, c, b, skip) && smooth_at(g, c + 1, b, skip)) || ((m0 >= 0) != (m1 >= 0)) || !(h > 0.0))
                 continue;
             /* first the fastest joint's rate alone: a window (gap) needs (M0 + M1 ± L h)/2 ≥ 0 (< 0) */
             double r = top[8 * c + b];
-            if (c > 0 && smooth_at(g, f, c - 1, b, skip)) r = dmax(r, top[8 * (c - 1) + b]);
-            if (c + 2 < m && smooth_at(g, f, c + 2, b, skip)) r = dmax(r, top[8 * (c + 1) + b]);
+            if (c > 0 && smooth_at(g, c - 1, b, skip)) r = dmax(r, top[8 * (c - 1) + b]);
+            if (c + 2 < m && smooth_at(g, c + 2, b, skip)) r = dmax(r, top[8 * (c + 1) + b]);
             if ((m0 < 0 ? m0 + m1 : -(m0 + m1)) + prm[PRM_RATE] * r * h < 0.0) continue;
-            if (!window_span(prm, g, f, rate, c, b, &lo, &hi, &lip)) continue;
+            if (!window_span(prm, g, rate, c, b, &lo, &hi, &lip)) continue;
             if (B && pruned(prm, g, c, b, B)) continue;
             if (hidden_point(prm, P, lo, hi, b, m0 < 0 ? 1.0 : -1.0, lip, &x)) okay = vec_push(out, x);
         }
     }
     free(rate);
-    free(f);
     return okay;
 }
 
@@ -2121,17 +2105,14 @@ void panda_eval(const double *prm, const double *R7, const double *P7, int n, co
  * Returns 0, -2 when cap is too small (n_iv then holds the counts), -1 out of memory, -3
  * when pose_tol ≥ 0 and T fails is_pose at that tolerance. */
 /* intervals.Scan.approximate: a cell of the final grid with branch b computed at both ends and a
- * chosen row at one (its window search passed over); −1 out of memory */
-static int passed_over(const double *prm, const Pose *P, const Grid *g) {
-    if (!(prm[PRM_ELBOW] > 0.0)) return 0;
-    unsigned char *f = chosen_flags(prm, P, g->t, g->n);
-    if (!f) return -1;
+ * chosen row at one (its window search passed over) */
+static int passed_over(const double *prm, const Grid *g) {
     double skip = -prm[PRM_SKIP];
     int out = 0;
     for (int c = 0; c + 1 < g->n && !out; c++)
         for (int b = 0; b < 8 && !out; b++)
-            out = g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip && ((f[c] | f[c + 1]) >> (b / 4) & 1);
-    free(f);
+            out = g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip &&
+                  !(smooth_at(g, c, b, skip) && smooth_at(g, c + 1, b, skip));
     return out;
 }
 
@@ -2155,7 +2136,7 @@ int panda_scan(const double *prm, const double *T, double a, double b, int n_gri
     if (status == 0) {
         for (int br = 0; br < 8; br++)
             memcpy(iv + (size_t)2 * cap * br, sc.iv + (size_t)2 * sc.cap_iv * br, (size_t)2 * sc.niv[br] * sizeof(double));
-        status = passed_over(prm, &P, &sc.g);
+        status = passed_over(prm, &sc.g);
     }
     scan_free(&sc);
     return status;
