@@ -33,7 +33,7 @@ i.e. the base frame moved by joint 1's placement, so that the shoulder S is the 
    and R03 = Ŵ p̂ᵀ + m ŷᵀ + (Ŵ × m) k̂ᵀ. Where w4x = a4 cos q4 + a5 + d3 sin q4 = 0 (joint
    5's axis through the shoulder: q4 = 0 on the Panda, within pybullet's limits) and
    Ŵ·z6 = 0 this reads 0 = 0: the **elbow's continuum**, every arm plane holds, q5 turning
-   with it (|(w4x |h|, w4y Ŵ·z6)| < ELBOW_CONTINUUM; :func:`_free_plane` takes, per shoulder
+   with it (|(w4x |h|, w4y Ŵ·z6)| < ELBOW_CONTINUUM; :func:`_free_planes` takes, per shoulder
    flip, the plane of the largest margin of q1, q2, q3, q5 to their limits).
 5. **The shoulder** q1, q2, q3: R03 = Rz(q1) Ry(q2) Rz(q3) (joint placements Rx(∓π/2)),
    a ZYZ decomposition with two branches (shoulder flip) s = ±1:
@@ -209,10 +209,10 @@ def branches(p: PandaParams, R7: np.ndarray, P7: np.ndarray, q7) -> tuple[np.nda
     out = _plane_rows(p, tuple(v[:, :, None] for v in elbow), tuple(v[:, None, None] for v in frame), m)
     if p.elbow_singular:  # on the elbow's continuum: the arm plane is free
         g1, g2 = w4x * hn, w4y * _dot(Wh, z6)[:, None]
-        for i, ie in zip(*np.nonzero(np.hypot(g1, g2) < ELBOW_CONTINUUM), strict=True):
-            out[i, ie] = _free_plane(
-                p, tuple(v[i, ie] for v in elbow), tuple(v[i] for v in frame), e1[i], e2[i]
-            )
+        i, ie = np.nonzero(np.hypot(g1, g2) < ELBOW_CONTINUUM)
+        if i.size:
+            at = (tuple(v[i, ie] for v in elbow), tuple(v[i] for v in frame))
+            out[i, ie] = _free_planes(p, *at, e1[i], e2[i])
             m_psi[i, ie] = 1.0
     q = out.reshape(n, N_BRANCHES, 7)
     q[:] = wrapped(p, q)
@@ -327,34 +327,39 @@ def free_plane_rows(p: PandaParams, R7, P7, t: float, ie: int, psi: np.ndarray) 
     return wrapped(p, _plane_rows(p, tuple(v[0] for v in elbow), tuple(v[0] for v in frame), m))
 
 
-def _free_plane(p: PandaParams, elbow, frame, e1, e2) -> np.ndarray:
-    """Return the rows (2ψ, 2s, 7) of an elbow on its continuum (the arm plane free).
+def _free_planes(p: PandaParams, elbow, frame, e1, e2) -> np.ndarray:
+    """Return the rows (k, 2ψ, 2s, 7) of k elbows on their continuum (the arm plane free).
 
     At w4x |h| = w4y Ŵ·z6 = 0 (joint 5's axis through the shoulder, z6 ⟂ Ŵ) every arm plane
     m = cos ψ e1 + sin ψ e2 holds, q5 turning with it; for each shoulder flip s the ψ of
     the largest margin of q1, q2, q3, q5 to their limits is taken (on ``_FREE_GRID`` values,
-    refined by golden sections on its two cells), for the ψ-branch i_ψ = i_s.
+    refined by golden sections on its two cells), for the ψ-branch i_ψ = i_s. The elbow
+    (c4, s4, px, pz, pn, q4: (k,)), the frame (Ŵ, z6, x6, z7 (k, 3), q7 (k,)) and e1, e2
+    (k, 3) are those of the k points, searched together (the same steps as one at a time).
     """
-    out = np.empty((2, 2, 7))
-    for i_s in range(2):
+    el = tuple(v[:, None] for v in elbow)
+    fr = tuple(v[:, None] for v in frame)
+    flips = np.arange(2)
 
-        def score(psi, i_s=i_s):
-            m = np.cos(psi)[:, None] * e1 + np.sin(psi)[:, None] * e2
-            rows = wrapped(p, _plane_rows(p, elbow, frame, m)[:, i_s])
-            return joint_margins(p, rows)[:, [0, 1, 2, 4]].min(axis=1), rows
+    def rows_at(psi):  # psi (k, n) → the rows (k, n, 2s, 7), unwrapped
+        m = np.cos(psi)[..., None] * e1[:, None, :] + np.sin(psi)[..., None] * e2[:, None, :]
+        return _plane_rows(p, el, fr, m)
 
-        grid = -math.pi + (2.0 * math.pi / _FREE_GRID) * np.arange(_FREE_GRID)
-        k = int(np.argmax(score(grid)[0]))
-        a, b = grid[k] - 2.0 * math.pi / _FREE_GRID, grid[k] + 2.0 * math.pi / _FREE_GRID
-        for _ in range(_FREE_ITERS):  # golden sections for the maximum
-            x1, x2 = b - _GOLD * (b - a), a + _GOLD * (b - a)
-            f1, f2 = score(np.array([x1, x2]))[0]
-            a, b = (a, x2) if f1 >= f2 else (x1, b)
-        psi = np.array([0.5 * (a + b)])
-        m = np.cos(psi)[:, None] * e1 + np.sin(psi)[:, None] * e2
-        row = _plane_rows(p, elbow, frame, m)[0]
-        out[i_s] = row  # ψ-branch i_s holds both flips at that plane
-    return out
+    def score(rows):  # rows (…, 7) → the smallest margin of q1, q2, q3, q5
+        return joint_margins(p, wrapped(p, rows))[..., [0, 1, 2, 4]].min(axis=-1)
+
+    step = 2.0 * math.pi / _FREE_GRID
+    grid = -math.pi + step * np.arange(_FREE_GRID)
+    at_grid = score(rows_at(np.broadcast_to(grid, (e1.shape[0], _FREE_GRID))))  # (k, n, 2s)
+    best = grid[np.argmax(at_grid, axis=1)]  # (k, 2s): the first maximum per flip
+    a, b = best - step, best + step
+    for _ in range(_FREE_ITERS):  # golden sections for the maximum, per point and flip
+        x1, x2 = b - _GOLD * (b - a), a + _GOLD * (b - a)
+        f = score(rows_at(np.concatenate([x1, x2], axis=1)))  # (k, 4 planes, 2s)
+        f1, f2 = f[:, flips, flips], f[:, 2 + flips, flips]
+        left = f1 >= f2
+        a, b = np.where(left, a, x1), np.where(left, x2, b)
+    return rows_at(0.5 * (a + b))  # (k, 2: ψ-branch i_s at flip i_s's plane, 2s, 7)
 
 
 def shoulder_sum(p: PandaParams, R7: np.ndarray, q: np.ndarray) -> float:

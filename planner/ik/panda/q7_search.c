@@ -256,7 +256,7 @@ static void plane_rows(const double *prm, const Pose *P, const Elbow *E, double 
     }
 }
 
-/* closed_form._free_plane for flip is: the ψ of the largest margin of q1, q2, q3, q5 (on
+/* closed_form._free_planes for flip is: the ψ of the largest margin of q1, q2, q3, q5 (on
  * free_grid values, then golden sections on the best one's two cells) */
 static double free_score(const double *prm, const Pose *P, const Elbow *E, double psi, int is) {
     double rows[14];
