@@ -76,6 +76,8 @@ def library():
             lib.panda_atan2.restype = None
             lib.panda_prm_size.argtypes = []
             lib.panda_prm_size.restype = i32
+            lib.panda_evaluations.argtypes = []
+            lib.panda_evaluations.restype = ctypes.c_long
         _LIBRARY.append(lib)
     return _LIBRARY[0]
 
@@ -130,6 +132,14 @@ class CompiledSearch:
         self._w = np.ones(7)
         self._solve = lib.panda_solve
         self._nearest = lib.panda_nearest
+
+    def evaluations(self) -> int:
+        """Return how many q7 values the compiled code has evaluated on this thread (a work counter).
+
+        Every call of its ``point`` (the eight branches and margins at one q7) counts: the
+        grid, subdivisions, event and hidden-window searches, interval ends, nearest's searches.
+        """
+        return int(self._lib.panda_evaluations())
 
     def evaluate(self, R7: np.ndarray, P7: np.ndarray, t) -> tuple[np.ndarray, np.ndarray]:
         """Return (q (n, 8, 7), M (n, 8)) at q7 = t (n,), every angle computed.
@@ -199,10 +209,10 @@ class CompiledSearch:
         return ok.view(bool)
 
     def scan(self, T: np.ndarray, a: float, b: float, n_grid: int, *, pose_tol: float = -1.0):
-        """Return the eight branches' feasible q7 intervals of T (4, 4) within [a, b].
+        """Return (the eight branches' feasible q7 intervals of T (4, 4) within [a, b], approximate).
 
-        The intervals are lists of (lo, hi); None when ``pose_tol`` ≥ 0 and T is not a rigid
-        transform at it.
+        The intervals are lists of (lo, hi), ``approximate`` as :attr:`.intervals.Scan.approximate`;
+        None when ``pose_tol`` ≥ 0 and T is not a rigid transform at it.
         """
         T = np.ascontiguousarray(T, dtype=float)
         cap = _IV_CAP
@@ -216,10 +226,10 @@ class CompiledSearch:
                 raise MemoryError("the compiled q7 search ran out of memory")
             if status == -3:
                 return None
-            if status == 0:
+            if status in (0, 1):
                 break
             cap = int(n_iv.max())
-        return [[(float(x), float(y)) for x, y in iv[k, : n_iv[k]]] for k in range(8)]
+        return [[(float(x), float(y)) for x, y in iv[k, : n_iv[k]]] for k in range(8)], status == 1
 
     def nearest(
         self,

@@ -256,7 +256,7 @@ static void plane_rows(const double *prm, const Pose *P, const Elbow *E, double 
     }
 }
 
-/* closed_form._free_plane for flip is: the ψ of the largest margin of q1, q2, q3, q5 (on
+/* closed_form._free_planes for flip is: the ψ of the largest margin of q1, q2, q3, q5 (on
  * free_grid values, then golden sections on the best one's two cells) */
 static double free_score(const double *prm, const Pose *P, const Elbow *E, double psi, int is) {
     double rows[14];
@@ -410,8 +410,16 @@ static double corrected(const double *prm, const Pose *P, double *q, double t_re
  * and M_b is the smallest of those up to the first below −skip (an upper bound of the
  * smallest of all, of the same sign). With full = 0 a branch's angles are computed only
  * as far as its margin needs (q is then NaN-free only where M_b ≥ −skip); only ≥ 0
- * computes branch `only` alone. q: 8 × 7, M: 8. */
-static void point(const double *prm, const Pose *P, double t, int full, int only, double *q, double *M) {
+ * computes branch `only` alone. q: 8 × 7, M: 8. With chosen non-NULL, bit ie of *chosen is set
+ * where elbow ie is on its continuum (intervals.chosen: its arm plane taken of the largest margin,
+ * rows chosen among near-ties, not functions of q7; read only where M_b ≥ −skip). */
+/* the q7 values point() has computed on this thread (intervals.evaluations; panda_evaluations) */
+static __thread long EVALUATIONS;
+
+static void point_chosen(const double *prm, const Pose *P, double t, int full, int only, double *q, double *M,
+                         unsigned char *chosen) {
+    EVALUATIONS++;
+    if (chosen) *chosen = 0;
     const double d3 = prm[0], a4 = prm[1], a5 = prm[2], d5 = prm[3], a7 = prm[4];
     const double K = prm[5], R4 = prm[6], phi4 = prm[7];
     const double *lo = prm + PRM_LO;
@@ -469,6 +477,7 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
         /* on the elbow's continuum the arm plane is free: per flip the plane of the largest margin */
         int free_plane = prm[PRM_ELBOW] > 0.0 && hypot(w4x * hn, w4y * wz) < prm[PRM_ECONT];
         if (free_plane) t_psi = 1.0 + rtol;
+        if (free_plane && chosen) *chosen |= (unsigned char)(1 << ie);
         double m_p = m_e;
         int stop_p = stop_e;
         if (!stop_p) {
@@ -573,6 +582,10 @@ static void point(const double *prm, const Pose *P, double t, int full, int only
     }
 }
 
+static inline void point(const double *prm, const Pose *P, double t, int full, int only, double *q, double *M) {
+    point_chosen(prm, P, t, full, only, q, M, NULL);
+}
+
 /* ---------------------------------------------------------------- reach events */
 
 /* intervals.reach_events: q7 of the closed-form events inside (a, b) into ev (the count
@@ -618,7 +631,13 @@ typedef struct {
     int n, cap;
     double *t, *M, *q; /* t (n), M (n × 8) sorted by t; q (n × 56) in the order evaluated */
     int *qi;           /* q row of each sorted point */
+    unsigned char *ch; /* point_chosen's flags of each q row */
 } Grid;
+
+/* branch b at grid point i computed (M_b ≥ skip) and not chosen (point_chosen) */
+static inline int smooth_at(const Grid *g, int i, int b, double skip) {
+    return g->M[8 * i + b] >= skip && !(g->ch[g->qi[i]] >> (b / 4) & 1);
+}
 
 static int grid_reserve(Grid *g, int cap) {
     if (cap <= g->cap) return 1;
@@ -634,6 +653,9 @@ static int grid_reserve(Grid *g, int cap) {
     int *qi = realloc(g->qi, (size_t)cap * sizeof(int));
     if (!qi) return 0;
     g->qi = qi;
+    unsigned char *ch = realloc(g->ch, (size_t)cap);
+    if (!ch) return 0;
+    g->ch = ch;
     g->cap = cap;
     return 1;
 }
@@ -663,7 +685,7 @@ static int grid_merge(const double *prm, const Pose *P, Grid *g, const double *v
         } else {
             g->t[out] = v[k];
             g->qi[out] = n + k;
-            point(prm, P, v[k], 0, -1, g->q + 56 * (n + k), g->M + 8 * out);
+            point_chosen(prm, P, v[k], 0, -1, g->q + 56 * (n + k), g->M + 8 * out, g->ch + n + k);
             k--;
         }
         out--;
@@ -738,7 +760,7 @@ static int build_grid(const double *prm, const Pose *P, double a, double b, int 
     g->n = m;
     for (int i = 0; i < m; i++) {
         g->qi[i] = i;
-        point(prm, P, g->t[i], 0, -1, g->q + 56 * i, g->M + 8 * i);
+        point_chosen(prm, P, g->t[i], 0, -1, g->q + 56 * i, g->M + 8 * i, g->ch + i);
     }
     return 1;
 }
@@ -765,12 +787,12 @@ static void turns(const Grid *g, double *d, double skip, const unsigned char *ex
 }
 
 /* how far the joints of branch b turn over cell c (points c, c + 1) away from their rate on
- * the neighbouring cells whose far point is computed, [rad]: max_j |d_c − d_n h_c / h_n|
+ * the neighbouring cells whose far point is computed and not chosen (smooth_at), [rad]: max_j |d_c − d_n h_c / h_n|
  * (h the cells' widths; rl = h_c / h_l and rr = h_c / h_r the cell's, used where h_n > 0);
  * without such a neighbour, max_j |d_c| */
 static double bend(const Grid *g, const double *d, int c, int b, double skip, double rl, double rr) {
     double out = 0.0;
-    int left = c > 0 && g->M[8 * (c - 1) + b] >= skip, right = c + 2 < g->n && g->M[8 * (c + 2) + b] >= skip;
+    int left = c > 0 && smooth_at(g, c - 1, b, skip), right = c + 2 < g->n && smooth_at(g, c + 2, b, skip);
     const double *dc = d + 48 * c + 6 * b;
     if (!left && !right) {
         for (int j = 0; j < 6; j++) out = dmax(out, fabs(dc[j]));
@@ -938,7 +960,7 @@ static int build_grid_pruned(const double *prm, const Pose *P, double a, double 
         }
         g->t[kept] = g->t[i];
         g->qi[kept] = kept;
-        point(prm, P, g->t[kept], 0, -1, g->q + 56 * kept, g->M + 8 * kept);
+        point_chosen(prm, P, g->t[kept], 0, -1, g->q + 56 * kept, g->M + 8 * kept, g->ch + kept);
         kept++;
     }
     g->n = kept;
@@ -1000,8 +1022,11 @@ static int subdivide(const double *prm, const Pose *P, Grid *g, Bound *B, const 
             for (int b = 0; b < 8; b++) {
                 int in0 = M0[b] >= skip, in1 = M1[b] >= skip;
                 double v = 0.0;
-                if (in0 && in1) v = bend(g, d, c, b, skip, rl, rr);
-                else if ((in0 || in1) && isfinite(M0[b]) && isfinite(M1[b])) v = fabs(M1[b] - M0[b]);
+                if (in0 && in1) { /* a chosen end has no bend to measure */
+                    if (smooth_at(g, c, b, skip) && smooth_at(g, c + 1, b, skip)) v = bend(g, d, c, b, skip, rl, rr);
+                } else if ((in0 || in1) && isfinite(M0[b]) && isfinite(M1[b])) {
+                    v = fabs(M1[b] - M0[b]);
+                }
                 /* only a branch that can raise the cell's pieces is asked whether nearest prunes it */
                 if (v > jump && v > smooth && !pruned_by(prm, g, c, b, B, in0 && in1 ? d + 48 * c + 6 * b : NULL, v))
                     jump = v;
@@ -1144,15 +1169,15 @@ static int hidden_point(const double *prm, const Pose *P, double a, double b, in
 }
 
 /* the rates |Δq_j| / h [rad/rad] of the joints q1…q6 of each branch over each cell whose ends
- * are both computed (M_b ≥ skip), into rate ((n − 1) × 48; 0 elsewhere), and the fastest of
- * each branch's six into top ((n − 1) × 8) */
+ * are both computed and not chosen (smooth_at), into rate ((n − 1) × 48; 0 elsewhere), and the
+ * fastest of each branch's six into top ((n − 1) × 8) */
 static void cell_rates(const Grid *g, double skip, double *rate, double *top) {
     for (int c = 0; c + 1 < g->n; c++) {
         double h = g->t[c + 1] - g->t[c];
-        const double *q0 = g->q + 56 * g->qi[c], *q1 = g->q + 56 * g->qi[c + 1], *M0 = g->M + 8 * c;
+        const double *q0 = g->q + 56 * g->qi[c], *q1 = g->q + 56 * g->qi[c + 1];
         for (int b = 0; b < 8; b++) {
             double r = 0.0, *rc = rate + 48 * c + 6 * b;
-            if (h > 0.0 && M0[b] >= skip && M0[8 + b] >= skip) {
+            if (h > 0.0 && smooth_at(g, c, b, skip) && smooth_at(g, c + 1, b, skip)) {
                 const double *x0 = q0 + 7 * b, *x1 = q1 + 7 * b;
                 for (int j = 0; j < 6; j++) r = dmax(r, rc[j] = fabs(wrap_turn(x1[j] - x0[j])) / h);
             } else {
@@ -1163,9 +1188,10 @@ static void cell_rates(const Grid *g, double skip, double *rate, double *top) {
     }
 }
 
-/* intervals._window_span: where in cell c (ends computed, M_b of one sign at both) M_b of
- * branch b can take the other sign, each joint's margin δ_j moving at most L_j = rate_safety ×
- * its fastest chord rate over the cell and its computed neighbours. A window (M_b < 0 at
+/* intervals._window_span: where in cell c (ends computed and not chosen, M_b of one sign at
+ * both) M_b of branch b can take the other sign, each joint's margin δ_j moving at most L_j =
+ * rate_safety × its fastest chord rate over the cell and its neighbours (far point computed, not
+ * chosen: smooth_at). A window (M_b < 0 at
  * both ends) needs every δ_j ≥ 0: δ_j(t0) < 0 puts it after t0 + |δ_j(t0)|/L_j, δ_j(t1) < 0
  * before t1 − |δ_j(t1)|/L_j, and a negative reach or ψ term at both ends (their events are
  * grid points, so their signs hold over a cell) rules it out; a gap (M_b ≥ 0 at both) needs
@@ -1176,7 +1202,7 @@ static int window_span(const double *prm, const Grid *g, const double *rate, int
     double skip = -prm[PRM_SKIP], t0 = g->t[c], t1 = g->t[c + 1], h = t1 - t0;
     double m0 = g->M[8 * c + b], m1 = g->M[8 * (c + 1) + b];
     const double *x0 = g->q + 56 * g->qi[c] + 7 * b, *x1 = g->q + 56 * g->qi[c + 1] + 7 * b;
-    int left = c > 0 && g->M[8 * (c - 1) + b] >= skip, right = c + 2 < g->n && g->M[8 * (c + 2) + b] >= skip;
+    int left = c > 0 && smooth_at(g, c - 1, b, skip), right = c + 2 < g->n && smooth_at(g, c + 2, b, skip);
     double a = t0, e = t1, L = 0.0, j0 = INFINITY, j1 = INFINITY;
     int gap = 0;
     for (int j = 0; j < 6; j++) {
@@ -1233,33 +1259,32 @@ static int hidden(const double *prm, const Pose *P, const Grid *g, Vec *out, con
             if (hidden_point(prm, P, ta, tb, b, sign, lip, &x) && !vec_push(out, x)) return 0;
         }
     }
-    /* every cell whose ends have one feasibility, with every joint computed at both, where M_b
-     * can take the other sign by the joints' rates (window_span): the extremum test above reads
-     * M_b's own chords, which miss a window between two terms (a tent: one joint leaving its
-     * limit while another reaches one) */
+    /* every cell whose ends have one feasibility, with every joint computed at both and no chosen
+     * row, where M_b can take the other sign by the joints' rates (window_span): the extremum test
+     * above reads M_b's own chords, which miss a window between two terms (a tent: one joint
+     * leaving its limit while another reaches one) */
     double skip = -prm[PRM_SKIP], *rate = malloc((size_t)(m - 1) * 56 * sizeof(double)), *top = rate + 48 * (m - 1);
     if (!rate) return 0;
     cell_rates(g, skip, rate, top);
-    for (int c = 0; c + 1 < m; c++) {
+    int okay = 1;
+    for (int c = 0; c + 1 < m && okay; c++) {
         double h = g->t[c + 1] - g->t[c];
-        for (int b = 0; b < 8; b++) {
+        for (int b = 0; b < 8 && okay; b++) {
             double m0 = g->M[8 * c + b], m1 = g->M[8 * (c + 1) + b], lo, hi, lip, x;
-            if (!(m0 >= skip && m1 >= skip) || ((m0 >= 0) != (m1 >= 0)) || !(h > 0.0)) continue;
+            if (!(smooth_at(g, c, b, skip) && smooth_at(g, c + 1, b, skip)) || ((m0 >= 0) != (m1 >= 0)) || !(h > 0.0))
+                continue;
             /* first the fastest joint's rate alone: a window (gap) needs (M0 + M1 ± L h)/2 ≥ 0 (< 0) */
             double r = top[8 * c + b];
-            if (c > 0 && g->M[8 * (c - 1) + b] >= skip) r = dmax(r, top[8 * (c - 1) + b]);
-            if (c + 2 < m && g->M[8 * (c + 2) + b] >= skip) r = dmax(r, top[8 * (c + 1) + b]);
+            if (c > 0 && smooth_at(g, c - 1, b, skip)) r = dmax(r, top[8 * (c - 1) + b]);
+            if (c + 2 < m && smooth_at(g, c + 2, b, skip)) r = dmax(r, top[8 * (c + 1) + b]);
             if ((m0 < 0 ? m0 + m1 : -(m0 + m1)) + prm[PRM_RATE] * r * h < 0.0) continue;
             if (!window_span(prm, g, rate, c, b, &lo, &hi, &lip)) continue;
             if (B && pruned(prm, g, c, b, B)) continue;
-            if (hidden_point(prm, P, lo, hi, b, m0 < 0 ? 1.0 : -1.0, lip, &x) && !vec_push(out, x)) {
-                free(rate);
-                return 0;
-            }
+            if (hidden_point(prm, P, lo, hi, b, m0 < 0 ? 1.0 : -1.0, lip, &x)) okay = vec_push(out, x);
         }
     }
     free(rate);
-    return 1;
+    return okay;
 }
 
 /* M_br at q7 = t, and where ≥ 0 branch br's row (7) into row */
@@ -2079,6 +2104,20 @@ void panda_eval(const double *prm, const double *R7, const double *P7, int n, co
 /* PandaIK.scan's intervals for pose T within [a, b]: iv (8 × cap × 2), counts n_iv (8).
  * Returns 0, -2 when cap is too small (n_iv then holds the counts), -1 out of memory, -3
  * when pose_tol ≥ 0 and T fails is_pose at that tolerance. */
+/* intervals.Scan.approximate: a cell of the final grid with branch b computed at both ends and a
+ * chosen row at one (its window search passed over) */
+static int passed_over(const double *prm, const Grid *g) {
+    double skip = -prm[PRM_SKIP];
+    int out = 0;
+    for (int c = 0; c + 1 < g->n && !out; c++)
+        for (int b = 0; b < 8 && !out; b++)
+            out = g->M[8 * c + b] >= skip && g->M[8 * (c + 1) + b] >= skip &&
+                  !(smooth_at(g, c, b, skip) && smooth_at(g, c + 1, b, skip));
+    return out;
+}
+
+/* the scan's intervals: status 0, or 1 when approximate (passed_over), −1 out of memory, −2 when
+ * a branch has more than cap intervals (n_iv says how many), −3 when T is not a pose at pose_tol */
 int panda_scan(const double *prm, const double *T, double a, double b, int n_grid, double pose_tol, int cap,
                double *iv, int *n_iv) {
     if (pose_tol >= 0 && !is_pose(T, pose_tol)) return -3;
@@ -2094,9 +2133,11 @@ int panda_scan(const double *prm, const double *T, double a, double b, int n_gri
         n_iv[br] = sc.niv[br];
         if (sc.niv[br] > cap) status = -2;
     }
-    if (status == 0)
+    if (status == 0) {
         for (int br = 0; br < 8; br++)
             memcpy(iv + (size_t)2 * cap * br, sc.iv + (size_t)2 * sc.cap_iv * br, (size_t)2 * sc.niv[br] * sizeof(double));
+        status = passed_over(prm, &sc.g);
+    }
     scan_free(&sc);
     return status;
 }
@@ -2201,3 +2242,6 @@ void panda_atan2(int n, const double *y, const double *x, double *out) {
 }
 
 int panda_prm_size(void) { return PRM_SIZE; }
+
+/* the q7 values point() has computed on the calling thread so far (a work counter) */
+long panda_evaluations(void) { return EVALUATIONS; }
