@@ -90,8 +90,8 @@ def test_nearest_at_both_pairs_aligned(rounded, case):  # noqa: F811
     """Across the family: nearest no farther than q, nor the numeric IK's descended answers.
 
     q_ref within its limits (0.02 … 0.98 of each range, as :mod:`test_ik_near_aligned` draws
-    it); with q_ref on every lower limit the ideal arm's own closed form misses the family
-    (:func:`test_known_miss_ideal_closed_form_at_both_pairs`).
+    it); with q_ref on every lower limit NearIK keeps the ideal arm's nearest, away from the
+    families (:func:`test_known_miss_ideal_closed_form_at_both_pairs`).
     """
     digits, u, small, bend, edge, u_ref = case
     arm, ik = rounded(digits, 0.0, 0)
@@ -102,17 +102,24 @@ def test_nearest_at_both_pairs_aligned(rounded, case):  # noqa: F811
 
 
 @pytest.mark.xfail(
-    strict=True, reason="open: SrsIK.nearest on the ideal arm misses its θ2 = θ6 = 0 family here"
+    strict=True, reason="open: NearIK.nearest keeps the ideal arm's nearest, away from the pose's families"
 )
 def test_known_miss_ideal_closed_form_at_both_pairs(rounded):  # noqa: F811
     """Found by test_nearest_at_both_pairs_aligned with q_ref drawn on the limits (6 decimals).
 
-    θ2 = θ6 = 0, θ4 = −1, q_ref = the lower limits: nearest answers 5.107, the ideal arm's
-    (and the widened arm's) closed-form nearest, where q is at 3.566 and its descent 3.502;
-    SrsIK on the nominal iiwa 14 answers 3.471 for the same q and q_ref. The local solve from
-    q_ref (every joint on a limit) finds nothing, and the grid of the ideal arm's rows polishes
-    onto no member of the family. Open: the cause is in the ideal arm's closed form
-    (planner/ik/srs), not fixed here.
+    θ2 = θ6 = 0, θ4 = −1, q_ref = the lower limits: nearest answers 5.107 (the norm ‖s − q_ref‖),
+    the ideal arm's (and the widened arm's) closed-form nearest, where q is at 3.566 and its
+    descent 3.5019106014. The ideal arm's closed form is right for its own arm here: a ψ scan
+    (20001 samples and log-spaced windows to 1e-14 around the extremes of both triples) and
+    solve_numeric on the ideal arm from 33 starts (q, q_ref, the family member nearest q_ref, 30
+    random), each descended, find nothing nearer than 5.107. On this arm axes 1 and 3 at θ2 = 0
+    are 3.5e-7 rad apart and axes 5 and 7 6.5e-7 (about x, which θ6 cannot take up), so the pose
+    is ~6e-7 off the ideal arm's families: its solutions near them fix both splits, and none is
+    near q (0.84 rad at the nearest). (SrsIK on the nominal iiwa 14 answers 3.471 for ITS fk(q),
+    an exact family; for this T, 5.107 too.) The miss is NearIK's: its ideal seed is away from the
+    singular configuration, so NearIK._doubtful lets it stand without the pair families' seeds.
+    With _doubtful also true where the ideal arm's pose is within FAMILY_GAP of an aligned family,
+    NearIK answers 3.5019106036, still 2.2e-9 farther than the descent from q. Open (planner/ik/near.py).
     """
     arm, ik = rounded(6, 0.0, 0)
     lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)

@@ -262,10 +262,11 @@ def test_band_descent_from_the_polished_answer(rounded):
 
 #: found by the 400-example family with 9-decimal URDFs drawn too and nearest compared with the
 #: numeric IK's descent toward q_ref from q (numeric_lm, 5e-13): θ4 = ±1e-6, most joints on
-#: their limits. nearest is farther (all four also at 7f74187, before the band descent, as far or farther):
+#: their limits. nearest was farther (a strict xfail until SrsIK._band_search):
 #: 9 decimals: than q by 1.1e-5 (4.0567280 vs 4.0567169); 10: than the dense ψ scan by 0.14 (its
 #: row, at the other elbow sign, descended along the band: 6.0671714 vs 6.2075837); 12: by
-#: 5.5e-9 (4.6908004576 vs 4.6908004521); nominal: by 3.3e-8 (4.9125664683 vs 4.9125664349)
+#: 5.5e-9 (4.6908004576 vs 4.6908004521); nominal: by 3.3e-8 (4.9125664683 vs 4.9125664349).
+#: Now 4.0567164569, 6.0670455499, 4.6908004091, 4.9125664349 (the band's other starts)
 KNOWN_MISSES = {
     "9_than_q": (9, [0.0, 0.0, 0.0, 0.0, 0.25, 0.25, 0.0], 3, -1e-06, [0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]),
     "10_than_scan": (10, [0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0], 3, -1e-06, [0.0] * 7),
@@ -280,7 +281,6 @@ KNOWN_MISSES = {
 }
 
 
-@pytest.mark.xfail(strict=True, reason="open: nearest misses a nearer solution of the elbow's band (corners)")
 @pytest.mark.parametrize("name", sorted(KNOWN_MISSES))
 def test_known_misses_in_the_elbow_band(rounded, name):
     """nearest(fk(q), q_ref) no farther than q, the ψ scan, solve_numeric and the numeric descent from q."""

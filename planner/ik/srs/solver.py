@@ -73,6 +73,10 @@ _BAND_TOL = 0.5 * SOLUTION_TOL  # m: _in_band's largest wrist shift (half of it:
 _BAND_SHIFTS = np.array([-1.0, -0.5, -0.25, 0.25, 0.5, 1.0])  # _in_band's wrist shifts, in _BAND_TOL
 _BAND_GAP = 1e-9  # 1 − |K/ρ4| at or below this (|θ4 − stretched| ≲ 4.5e-5 on the iiwa): _in_band searches
 _WEIGHT_FLOOR = 1e-9  # relative: _band_step raises weights below this times the largest to it
+_BAND_SCAN = 20001  # _band_search: ψ samples of its scan over [−π, π] (every branch) ...
+_BAND_STARTS = 4  # ... the nearest this many rows in the limits, each this far apart (max |Δθ|) ...
+_BAND_APART = 0.05  # ... [rad], and the answer, descended along the band
+_BAND_ITERS = 200  # the most steps of the numeric descent (numeric_lm) of _band_search
 
 
 class SrsIK:
@@ -465,7 +469,88 @@ class SrsIK:
         found = self._in_band(T, ref, w, found)
         if self._inexact or self._singularity(found[0]) < _SINGULAR_BAND:
             found = self._band_descent(T, ref, w, self._band_step(T, ref, w, found))
+        if self._near[1] <= _BAND_GAP:
+            found = self._band_search(T, ref, w, found)
         return found
+
+    def _band_search(self, T, ref, w, found):
+        """(q, b, ψ): ``found`` or, when nearer ref, a solution descended from other starts in the band.
+
+        Within the stretched elbow's band (1 − |K/ρ4| ≤ :data:`_BAND_GAP`) the solutions with
+        ‖e‖ ≤ SOLUTION_TOL form a set wider than the exact one (:meth:`_in_band`), not connected
+        along one curve: with joints on their limits the descents from ``found`` stop at a KKT
+        point of their own piece (seen on iiwa 14 URDFs of 9, 10, 12 decimals and full precision,
+        θ4 = ±1e-6, most joints on limits: 1.1e-5 … 0.14 rad farther than the descent from
+        another start). The starts: ``found``; the :data:`_BAND_STARTS` nearest distinct rows in
+        the limits of a scan of :data:`_BAND_SCAN` arm angles (every branch); each of those
+        re-split along the elbow's pair (axes 3 and 5 coincide at the stretched elbow: only
+        θ3 + σ θ5 is fixed, :meth:`_elbow_splits`); the numeric solve from ref (Levenberg–
+        Marquardt within the limits, no restarts). Each start as it is, polished
+        (:meth:`Polisher.polish`) and that descended by :meth:`Polisher.descend` (tol
+        :data:`_BAND_TOL`), and with equal weights each of the last two descended by the numeric
+        IK (:meth:`planner.ik.numeric_lm.Search.nearest`, tol _BAND_TOL): the nearest that is a
+        solution (:meth:`_solves`) replaces ``found`` when nearer ref. Cost: ~50 ms per call,
+        only within the band (|θ4 − stretched| ≲ 4.5e-5 rad on the iiwa).
+        """
+        from planner.ik import numeric_lm
+        from planner.ik.numeric import solve_numeric
+
+        ps = self.form.setup(T[None])
+        if not ps.exists[0]:
+            return found
+        psi = np.linspace(-math.pi, math.pi, _BAND_SCAN)
+        Q = self.form.angles(ps, psi[None], lower=self.lower, upper=self.upper)[0].reshape(-1, 7)
+        Q = Q[np.all((Q >= self.lower) & (Q <= self.upper), axis=1)]
+        q0 = self._to_solution(T, found[0])
+        seeds = [q0]
+        for j in np.argsort((w * (Q - ref) ** 2).sum(-1)):
+            if len(seeds) > _BAND_STARTS:
+                break
+            if all(float(np.abs(Q[j] - x).max()) > _BAND_APART for x in seeds):
+                seeds.append(Q[j])
+        seeds += [y for x in list(seeds) for y in self._elbow_splits(x, ref, w)]
+        try:
+            seeds.append(solve_numeric(self.arm, T, ref, closed_form=False, tol=SOLUTION_TOL, restarts=0))
+        except PlannerError:
+            pass
+        uniform = bool(np.all(w == w[0]) and w[0] > 0.0)
+        lm = numeric_lm.Search(numeric_lm.chain_of(self.arm), np.ascontiguousarray(T), numeric_lm.compiled())
+        kept, best = None, float(w @ (q0 - ref) ** 2)
+        if q0 is not found[0] and self._solves(T, q0):
+            kept = q0
+        for seed in seeds:
+            p, _ = self._polisher.polish(T, seed)
+            tries = [seed, p, self._polisher.descend(T, p, ref, weights=w, tol=_BAND_TOL)]
+            if uniform:
+                tries += [lm.nearest(x.copy(), ref, tol=_BAND_TOL, max_iter=_BAND_ITERS) for x in tries]
+            for x in tries:
+                d = float(w @ (x - ref) ** 2)
+                if d < best and self._solves(T, x):
+                    kept, best = x, d
+        return self._replacing(found, kept)
+
+    def _elbow_splits(self, q, ref, w) -> list[np.ndarray]:
+        """Return q (7,) re-split along the elbow's pair: θ3 + σ θ5 kept, the split moved.
+
+        At the stretched elbow axes 3 and 5 coincide (σ = ±1 their relative sense, from the
+        Jacobian's angular columns), s = θ3 + σ θ5: the splits with θ3 or θ5 on either bound
+        and the weighted nearest to ref, θ3 = (w3 r3 + w5 (s − σ r5)) / (w3 + w5) (the minimum
+        of w3 (θ3 − r3)² + w5 (σ (s − θ3) − r5)²), θ5 = σ (s − θ3), each wrapped and clipped into
+        the limits. Seeds, not solutions: 5 rows (7,).
+        """
+        J = self.arm.jacobian(np.clip(q, self.lower, self.upper))[3:]
+        sense = float(np.sign(J[:, 2] @ J[:, 4])) or 1.0
+        s = float(q[2] + sense * q[4])
+        wf = np.maximum(w, _WEIGHT_FLOOR * max(float(w.max()), 1e-300))
+        x3 = [self.lower[2], self.upper[2], (wf[2] * ref[2] + wf[4] * (s - sense * ref[4])) / (wf[2] + wf[4])]
+        x3 += [s - sense * b for b in (self.lower[4], self.upper[4])]
+        out = []
+        for a in x3:
+            y = np.array(q, dtype=float)
+            y[2] = family._into(float(a), self.lower[2], self.upper[2])
+            y[4] = family._into(sense * (s - y[2]), self.lower[4], self.upper[4])
+            out.append(y)
+        return out
 
     def _in_band(self, T, ref, w, found):
         """(q, b, ψ): ``found`` or, when nearer ref, the nearest solution of the elbow's band.
