@@ -304,6 +304,69 @@ def test_known_misses_in_the_elbow_band(rounded, name):
             assert dn <= np.linalg.norm(p - q_ref) + 1e-9
 
 
+@st.composite
+def elbow_band(draw):
+    """(digits, q fractions, θ4, q_ref fractions): joints on their limits, θ4 within 1e-9 … 1e-6 of 0.
+
+    q's fractions of each range from {0, ¼, ½, ¾, 1} (θ2 and θ6 then at least 0.05 rad from 0),
+    q_ref's on a limit or within 2 % of one.
+    """
+    digits = draw(st.sampled_from([None, 12, 10, 9]))
+    u = draw(st.lists(st.sampled_from([0.0, 1.0, 0.25, 0.5, 0.75]), min_size=7, max_size=7))
+    theta4 = draw(st.sampled_from([-1.0, 1.0])) * 10.0 ** -draw(st.floats(6.0, 9.0))
+    edge = st.one_of(st.sampled_from([0.0, 1.0]), st.floats(0.0, 0.02), st.floats(0.98, 1.0))
+    ref = draw(st.lists(edge, min_size=7, max_size=7))
+    return digits, u, theta4, ref
+
+
+def _elbow_split(arm, q, q_ref) -> np.ndarray:
+    """Return q with θ3, θ5 re-split nearest q_ref along θ3 + σ θ5 (σ from axes 3 and 5 at q), clipped."""
+    J = arm.jacobian(q)[3:]
+    sense = float(np.sign(J[:, 2] @ J[:, 4])) or 1.0
+    total = q[2] + sense * q[4]
+    y = q.copy()
+    y[2] = np.clip(0.5 * (q_ref[2] + total - sense * q_ref[4]), arm.lower[2], arm.upper[2])
+    y[4] = np.clip(sense * (total - y[2]), arm.lower[4], arm.upper[4])
+    return y
+
+
+@settings(derandomize=True, deadline=None, max_examples=30)
+@given(elbow_band())
+def test_nearest_is_the_best_in_the_elbow_band(rounded, case):
+    """Around KNOWN_MISSES: nearest within 1e-9 of the best of independent solutions (each FK-verified).
+
+    The solutions: q; the best row in the limits of a dense ψ scan (20001, every branch); the
+    numeric IK (solve_numeric, closed_form=False, tol 1e-12) from q_ref, q and q re-split along
+    the elbow's pair (:func:`_elbow_split`); the numeric descent (numeric_lm, 5e-13) from each.
+    Kept where the Pinocchio FK reproduces the pose to SOLUTION_TOL within the limits.
+    """
+    digits, u, theta4, ref = case
+    arm, ik = rounded(digits)
+    q = arm.lower + np.array(u) * (arm.upper - arm.lower)
+    q[3] = theta4
+    q[[1, 5]] = [math.copysign(max(abs(x), 0.05), x) for x in q[[1, 5]]]
+    q_ref = arm.lower + np.array(ref) * (arm.upper - arm.lower)
+    T = arm.fk(q)
+    qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    psi = np.linspace(-np.pi, np.pi, 20001)
+    Q = ik.form.angles(ik.form.setup(T[None]), psi[None], lower=ik.lower, upper=ik.upper)[0].reshape(-1, 7)
+    Q = Q[np.all((Q >= arm.lower) & (Q <= arm.upper), axis=1)]
+    starts = [q, _elbow_split(arm, q, q_ref)]
+    starts += [Q[np.argmin(np.linalg.norm(Q - q_ref, axis=1))]] if len(Q) else []
+    for x in (q_ref, q, starts[1]):
+        try:
+            starts.append(solve_numeric(arm, T, x, closed_form=False, tol=1e-12))
+        except NotConverged:
+            pass
+    search = numeric_lm.Search(numeric_lm.chain_of(arm), np.ascontiguousarray(T), numeric_lm.compiled())
+    peers = starts + [search.nearest(np.array(x, float), q_ref, tol=5e-13, max_iter=200) for x in starts]
+    good = [p for p in peers if pose_error(arm, p, T) <= SOLUTION_TOL and in_limits(arm, p)]
+    assert good  # q at least
+    best = min(float(np.linalg.norm(p - q_ref)) for p in good)
+    assert float(np.linalg.norm(qn - q_ref)) <= best + 1e-9, (q.tolist(), q_ref.tolist())
+
+
 def _case_pose(arm, case):
     """(T, q_ref) of a near_singular case on arm."""
     _, u, joint, offset, ref = case

@@ -77,6 +77,7 @@ _BAND_SCAN = 20001  # _band_search: ψ samples of its scan over [−π, π] (eve
 _BAND_STARTS = 4  # ... the nearest this many rows in the limits, each this far apart (max |Δθ|) ...
 _BAND_APART = 0.05  # ... [rad], and the answer, descended along the band
 _BAND_ITERS = 200  # the most steps of the numeric descent (numeric_lm) of _band_search
+_BAND_EDGE = 0.9 * SOLUTION_TOL  # m and rad: ‖e‖ of _band_search's last descent (a solution's, with a margin)
 
 
 class SrsIK:
@@ -487,10 +488,13 @@ class SrsIK:
         θ3 + σ θ5 is fixed, :meth:`_elbow_splits`); the numeric solve from ref (Levenberg–
         Marquardt within the limits, no restarts). Each start as it is, polished
         (:meth:`Polisher.polish`) and that descended by :meth:`Polisher.descend` (tol
-        :data:`_BAND_TOL`), and with equal weights each of the last two descended by the numeric
+        :data:`_BAND_TOL`), and with equal weights each of the three descended by the numeric
         IK (:meth:`planner.ik.numeric_lm.Search.nearest`, tol _BAND_TOL): the nearest that is a
-        solution (:meth:`_solves`) replaces ``found`` when nearer ref. Cost: ~50 ms per call,
-        only within the band (|θ4 − stretched| ≲ 4.5e-5 rad on the iiwa).
+        solution (:meth:`_solves`), then descended the same two ways within :data:`_BAND_EDGE`
+        (0.9 SOLUTION_TOL: the band's nearest lies on its edge, and a descent within ½ SOLUTION_TOL
+        stopped 3e-9 … 3e-8 rad short of the numeric IK's answers at 2.6e-13 … 5e-13), replaces
+        ``found`` when nearer ref. Cost: ~50 ms per call, only within the band (|θ4 − stretched|
+        ≲ 4.5e-5 rad on the iiwa).
         """
         from planner.ik import numeric_lm
         from planner.ik.numeric import solve_numeric
@@ -527,6 +531,17 @@ class SrsIK:
                 d = float(w @ (x - ref) ** 2)
                 if d < best and self._solves(T, x):
                     kept, best = x, d
+        # the last steps to the band's edge: the nearest start descended within _BAND_EDGE
+        start = q0 if kept is None else kept
+        tries = [self._polisher.descend(T, start, ref, weights=w, tol=_BAND_EDGE)]
+        if uniform:
+            tries += [
+                lm.nearest(x.copy(), ref, tol=_BAND_EDGE, max_iter=_BAND_ITERS) for x in (start, *tries)
+            ]
+        for x in tries:
+            d = float(w @ (x - ref) ** 2)
+            if d < best and self._solves(T, x):
+                kept, best = x, d
         return self._replacing(found, kept)
 
     def _elbow_splits(self, q, ref, w) -> list[np.ndarray]:
