@@ -485,16 +485,17 @@ class SrsIK:
         another start). The starts: ``found``; the :data:`_BAND_STARTS` nearest distinct rows in
         the limits of a scan of :data:`_BAND_SCAN` arm angles (every branch); each of those
         re-split along the elbow's pair (axes 3 and 5 coincide at the stretched elbow: only
-        θ3 + σ θ5 is fixed, :meth:`_elbow_splits`); the numeric solve from ref (Levenberg–
-        Marquardt within the limits, no restarts). Each start as it is, polished
+        θ3 + σ θ5 is fixed, :meth:`_elbow_splits`); the local solve from ref (Levenberg–Marquardt
+        within the limits, :meth:`Polisher.polish`) and, where that reaches 1e-9, the numeric IK
+        from ref (solve_numeric, no restarts). Each start as it is, polished
         (:meth:`Polisher.polish`) and that descended by :meth:`Polisher.descend` (tol
         :data:`_BAND_TOL`), and with equal weights each of the three descended by the numeric
         IK (:meth:`planner.ik.numeric_lm.Search.nearest`, tol _BAND_TOL): the nearest that is a
         solution (:meth:`_solves`), then descended the same two ways within :data:`_BAND_EDGE`
         (0.9 SOLUTION_TOL: the band's nearest lies on its edge, and a descent within ½ SOLUTION_TOL
         stopped 3e-9 … 3e-8 rad short of the numeric IK's answers at 2.6e-13 … 5e-13), replaces
-        ``found`` when nearer ref. Cost: ~50 ms per call, only within the band (|θ4 − stretched|
-        ≲ 4.5e-5 rad on the iiwa).
+        ``found`` when nearer ref. Cost: nearest's median in the band 9 → 130-140 ms (300 poses,
+        load ~1.5), only there (|θ4 − stretched| ≲ 4.5e-5 rad on the iiwa).
         """
         from planner.ik import numeric_lm
         from planner.ik.numeric import solve_numeric
@@ -513,10 +514,13 @@ class SrsIK:
             if all(float(np.abs(Q[j] - x).max()) > _BAND_APART for x in seeds):
                 seeds.append(Q[j])
         seeds += [y for x in list(seeds) for y in self._elbow_splits(x, ref, w)]
-        try:
-            seeds.append(solve_numeric(self.arm, T, ref, closed_form=False, tol=SOLUTION_TOL, restarts=0))
-        except PlannerError:
-            pass
+        p, err = self._polisher.polish(T, np.clip(ref, self.lower, self.upper), patience=_REF_PATIENCE)
+        if err <= _FK_TOL:  # the local solve from ref; and so the numeric IK's from ref (its proof of
+            seeds.append(p)  # an Unreachable, a branch-and-bound, not run where this one fails)
+            try:
+                seeds.append(solve_numeric(self.arm, T, ref, closed_form=False, tol=SOLUTION_TOL, restarts=0))
+            except PlannerError:
+                pass
         uniform = bool(np.all(w == w[0]) and w[0] > 0.0)
         lm = numeric_lm.Search(numeric_lm.chain_of(self.arm), np.ascontiguousarray(T), numeric_lm.compiled())
         kept, best = None, float(w @ (q0 - ref) ** 2)
