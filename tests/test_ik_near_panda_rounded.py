@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import robot_urdf
+from conftest import derandomized, robot_urdf
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -188,12 +188,7 @@ def test_through_the_shoulder_on_its_limit(arms, q):
     assert ok.any() and all(_error(arm, r, T) <= 1e-11 for r in Q[0][ok[0]])
 
 
-@settings(
-    derandomize=True,
-    deadline=None,
-    max_examples=40,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
+@derandomized(40)
 @given(
     u=st.lists(st.floats(0.01, 0.99), min_size=7, max_size=7),
     q4=st.one_of(st.just(0.0), st.floats(-12.0, -6.0).map(lambda e: -(10.0**e))),

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import robot_urdf
-from hypothesis import HealthCheck, given, settings
+from conftest import derandomized, robot_urdf
+from hypothesis import given
 from hypothesis import strategies as st
 
 import planner as pl
@@ -85,12 +85,7 @@ def _check_intervals(ik, q, ivs) -> None:
             assert len(rows) and all(_is_answer(ik, r, T) for r in rows), ("no answer inside", q.tolist(), x)
 
 
-@settings(
-    derandomize=True,
-    deadline=None,
-    max_examples=40,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
-)
+@derandomized(40)
 @given(
     name=st.sampled_from(["exact", "pybullet"]),
     u=st.lists(st.sampled_from([0.01, 0.02, 0.98, 0.99]) | st.floats(0.01, 0.99), min_size=7, max_size=7),
