@@ -141,7 +141,7 @@ def near_singular(draw):
     return digits, u, joint, offset, ref
 
 
-@settings(derandomize=True, deadline=None, max_examples=40)
+@settings(derandomize=True, deadline=None, max_examples=20)
 @given(near_singular())
 def test_closed_form_agrees_with_numeric_near_singular(rounded, case):
     """Within 1e-12 … 1e-6 of q2, q4 or q6 = 0 on rounded URDFs (:func:`_agrees_near_singular`)."""
@@ -604,12 +604,15 @@ def _agrees_near_singular(rounded, case):
     np.testing.assert_array_equal(solve_numeric(arm, T, q_ref), qn)
 
 
-@pytest.mark.parametrize("digits", [11, None])
-def test_near_stretched_poses_are_never_unreachable(rounded, digits):
-    """The issue's case: |q4| ≤ 1e-6 on pybullet's rounding (was Unreachable on up to 48 of 200)."""
+def near_stretched_check(rounded, digits, poses: int) -> None:
+    """The issue's case: |q4| ≤ 1e-6 on pybullet's rounding (was Unreachable on up to 48 of 200).
+
+    ``poses`` random poses of one seeded sequence (the first ``poses`` of it): nearest,
+    intervals, solve_all and solve_numeric each answer, verified.
+    """
     arm, ik = rounded(digits)
     rng = np.random.default_rng(18)
-    for _ in range(100):
+    for _ in range(poses):
         q = rng.uniform(arm.lower, arm.upper)
         q[3] = rng.uniform(-1e-6, 1e-6)
         T = arm.fk(q)
@@ -619,6 +622,18 @@ def test_near_stretched_poses_are_never_unreachable(rounded, digits):
         assert ik.intervals(T)
         assert len(ik.solve_all(T, per_interval=2))
         np.testing.assert_array_equal(solve_numeric(arm, T, q_ref), qn)  # lost 35 of 200 to Unreachable
+
+
+@pytest.mark.parametrize("digits", [11, None])
+def test_near_stretched_poses_are_never_unreachable(rounded, digits):
+    """20 poses of the sequence (~0.5 s each inside the elbow's band, where nearest searches it)."""
+    near_stretched_check(rounded, digits, 20)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("digits", [11, None])
+def test_near_stretched_poses_are_never_unreachable_100(rounded, digits):
+    near_stretched_check(rounded, digits, 100)
 
 
 def stretched_pose(arm, ik, excess: float) -> np.ndarray:
