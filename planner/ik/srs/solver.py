@@ -553,15 +553,19 @@ class SrsIK:
 
         At the stretched elbow axes 3 and 5 coincide (σ = ±1 their relative sense, from the
         Jacobian's angular columns), s = θ3 + σ θ5: the splits with θ3 or θ5 on either bound
-        and the weighted nearest to ref, θ3 = (w3 r3 + w5 (s − σ r5)) / (w3 + w5) (the minimum
-        of w3 (θ3 − r3)² + w5 (σ (s − θ3) − r5)²), θ5 = σ (s − θ3), each wrapped and clipped into
-        the limits. Seeds, not solutions: 5 rows (7,).
+        and the weighted nearest to ref within both joints' limits
+        (:func:`planner.ik.srs.search.family_member`, as for an aligned triple's family; where
+        none is within them, the unconstrained one), θ5 = σ (s − θ3), each wrapped and clipped
+        into the limits. Seeds, not solutions: 5 rows (7,).
         """
         J = self.arm.jacobian(np.clip(q, self.lower, self.upper))[3:]
         sense = float(np.sign(J[:, 2] @ J[:, 4])) or 1.0
         s = float(q[2] + sense * q[4])
         wf = np.maximum(w, _WEIGHT_FLOOR * max(float(w.max()), 1e-300))
-        x3 = [self.lower[2], self.upper[2], (wf[2] * ref[2] + wf[4] * (s - sense * ref[4])) / (wf[2] + wf[4])]
+        nearest = search.family_member(self.lower, self.upper, ref, wf, 2, 4, sense, s)
+        if math.isnan(nearest):
+            nearest = (wf[2] * ref[2] + wf[4] * (s - sense * ref[4])) / (wf[2] + wf[4])
+        x3 = [self.lower[2], self.upper[2], nearest]
         x3 += [s - sense * b for b in (self.lower[4], self.upper[4])]
         out = []
         for a in x3:
