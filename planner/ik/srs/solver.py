@@ -526,26 +526,23 @@ class SrsIK:
         kept, best = None, float(w @ (q0 - ref) ** 2)
         if q0 is not found[0] and self._solves(T, q0):
             kept = q0
-        for seed in seeds:
-            p, _ = self._polisher.polish(T, seed)
-            tries = [seed, p, self._polisher.descend(T, p, ref, weights=w, tol=_BAND_TOL)]
+
+        def offer(tries, tol):
+            """Keep the nearest solution among ``tries`` and (equal weights) their numeric descents."""
+            nonlocal kept, best
             if uniform:
-                tries += [lm.nearest(x.copy(), ref, tol=_BAND_TOL, max_iter=_BAND_ITERS) for x in tries]
+                tries += [lm.nearest(x.copy(), ref, tol=tol, max_iter=_BAND_ITERS) for x in tries]
             for x in tries:
                 d = float(w @ (x - ref) ** 2)
                 if d < best and self._solves(T, x):
                     kept, best = x, d
+
+        for seed in seeds:
+            p, _ = self._polisher.polish(T, seed)
+            offer([seed, p, self._polisher.descend(T, p, ref, weights=w, tol=_BAND_TOL)], _BAND_TOL)
         # the last steps to the band's edge: the nearest start descended within _BAND_EDGE
         start = q0 if kept is None else kept
-        tries = [self._polisher.descend(T, start, ref, weights=w, tol=_BAND_EDGE)]
-        if uniform:
-            tries += [
-                lm.nearest(x.copy(), ref, tol=_BAND_EDGE, max_iter=_BAND_ITERS) for x in (start, *tries)
-            ]
-        for x in tries:
-            d = float(w @ (x - ref) ** 2)
-            if d < best and self._solves(T, x):
-                kept, best = x, d
+        offer([start, self._polisher.descend(T, start, ref, weights=w, tol=_BAND_EDGE)], _BAND_EDGE)
         return self._replacing(found, kept)
 
     def _elbow_splits(self, q, ref, w) -> list[np.ndarray]:
