@@ -857,8 +857,9 @@ class NearIK:
         NotConverged saying so; where some seed solved it, the numeric IK from q_ref competes
         on SRS arms (at aligned axes its local answer was nearer on 4 of 120 held-out poses).
         With θ2 or θ6 near 0 and the elbow bent, the pair families' members nearest q_ref
-        compete (:meth:`_pair_members`); the nearest three distinct answers are each descended
-        over flat solution sets (:meth:`_flattened`) before the nearest is returned.
+        compete (:meth:`_pair_members`); the nearest three distinct answers, and the numeric IK's
+        wherever it ranks, are each descended over flat solution sets (:meth:`_flattened`) before
+        the nearest is returned.
         The answer is the real arm's locally nearest solution from the
         best seed, not proved its global nearest (benchmarks/ik_near.md counts how often the
         numeric IK's local answer was nearer).
@@ -984,21 +985,28 @@ class NearIK:
         found += self._reduced(T, ref, w, members, bar=bar)
         found += self._pair_members(T, ref, w, members)
         found = found or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
+        numeric = None
         if found and self.structure == "srs":  # at aligned axes the numeric IK from ref competes
             try:
-                found.append(self._numeric(T, ref, w))
+                numeric = self._numeric(T, ref, w)
             except (NotConverged, Unreachable):
                 pass
+            else:
+                found.append(numeric)
         if found:
             # the nearest few distinct answers, each descended over its flat solution set (the
             # nearest before need not be the nearest after: 1.998 against 1.992 on a 6-decimal
-            # iiwa with the wrist triple aligned)
+            # iiwa with the wrist triple aligned), and the numeric IK's answer, wherever it ranks:
+            # the one seed that is not the ideal arm's (on the rtb iiwa at the aligned corner its
+            # flat set led from 5.974 to 4.693, the three nearest answers' from 5.09 to 5.09)
             tops: list[np.ndarray] = []
             for x in sorted(found, key=lambda x: _dist(x, ref, w)):
                 if all(np.abs(x - t).max() > _FOLD_SAME for t in tops):
                     tops.append(x)
                     if len(tops) >= _FLAT_STARTS:
                         break
+            if numeric is not None and all(np.abs(numeric - t).max() > _FOLD_SAME for t in tops):
+                tops.append(numeric)
             best = min((self._flattened(T, x, ref, w) for x in tops), key=lambda x: _dist(x, ref, w))
             return self._settled(T, best, ref, w, doubtful=True)
         return self._numeric(T, ref, w)

@@ -1,0 +1,58 @@
+"""NearIK.nearest at aligned axes: poses of held-out runs where it was farther than a multistart truth.
+
+The truth is found without NearIK's seeds: the numeric IK (``solve_numeric``, closed_form=False)
+from q_ref, from q and from 8 seeded random configurations within the limits, each answer
+descended toward q_ref by the polisher's two descents (:meth:`Polisher.descend` and
+:meth:`Polisher.descend_flat`, three rounds, a step kept where it is nearer and passes NearIK's
+check: FK to 1e-12 within the limits). ``nearest`` must be in the limits, reproduce the pose to
+1e-12 and be no farther from q_ref than that truth (+1e-9 rad).
+"""
+
+import numpy as np
+from test_ik_near_rounded import pose_error
+
+import planner as pl
+from planner.ik import analytic
+
+
+def multistart_best(arm, ik, T, q, q_ref, *, starts: int = 8, seed: int = 0) -> float:
+    """Return the least ‖x − q_ref‖ over q and the numeric IK's descended answers (module docstring)."""
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    best = float(np.linalg.norm(q - q_ref))
+    for start in [q_ref, q, *np.random.default_rng(seed).uniform(lo, hi, (starts, 7))]:
+        try:
+            y = pl.ik.solve_numeric(arm, T, start, closed_form=False, tol=1e-12)
+        except pl.errors.PlannerError:
+            continue
+        for _ in range(3):
+            for step in (ik._polisher.descend, ik._polisher.descend_flat):
+                x = step(T, y, q_ref, tol=5e-13)
+                if np.linalg.norm(x - q_ref) < np.linalg.norm(y - q_ref) and ik._passes(T, x[None])[0]:
+                    y = x
+        if pose_error(arm, y, T) <= 1e-12 and np.all(y >= lo) and np.all(y <= hi):
+            best = min(best, float(np.linalg.norm(y - q_ref)))
+    return best
+
+
+def check(arm, ik, q, q_ref) -> None:
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper) and pose_error(arm, s, T) <= 1e-12
+    best = multistart_best(arm, ik, T, q, q_ref)
+    assert np.linalg.norm(s - q_ref) <= best + 1e-9, (float(np.linalg.norm(s - q_ref)), best)
+
+
+def test_numeric_answer_descended_over_its_flat_set(iiwa14):
+    """The rtb iiwa 14 at the aligned corner (held-out seed 626262, pose 2; θ2 = θ4 = −1e-12, θ6 = −1e-10).
+
+    nearest answered 5.0937 (odd joints on their limits): the three nearest distinct answers,
+    5.09, 5.23 and 5.66, were flat-descended and stayed; the numeric IK's answer from q_ref
+    (5.974, 4th by distance) was not, and its flat solution set leads to 4.6933 (so do those
+    of every random start's answer).
+    """
+    ik = analytic(iiwa14)
+    q = np.array([-2.4245473753142166, -1e-12, -2.9668, -1e-12, 2.7227935761821502, -1e-10,
+                  -2.1892124562442135])  # fmt: skip
+    q_ref = np.array([2.313834178109822, -1.4802709559494194, 2.587191057006523, -0.25996658769503256,
+                      -1.987881409748143, 0.7724908015092247, -1.5300950372222772])  # fmt: skip
+    check(iiwa14, ik, q, q_ref)
