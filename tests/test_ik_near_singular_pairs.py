@@ -126,3 +126,50 @@ def test_known_miss_ideal_closed_form_at_both_pairs(rounded):  # noqa: F811
     q = lo + np.array([0.0625, 0.5, 0.0625, 0.5, 0.0625, 0.5, 0.25]) * (hi - lo)
     q[1], q[3], q[5] = 0.0, -1.0, 0.0
     check(arm, ik, q, lo.copy())
+
+
+def test_pair_members_stay_on_their_families(rounded, monkeypatch):  # noqa: F811
+    """The pair families' seeds keep the member's θ_a + s θ_b (mod 2π) within both joints' limits.
+
+    θ2 = θ6 = 0, θ4 = −1 (6 decimals), q_ref's θ1 and θ7 near their limits, so that the weighted
+    projection onto the pairs' sums lies beyond them: each seed (captured where it enters the
+    reduced iteration) must be on its member's family (the sum to 1e-12, mod 2π), within the
+    limits, and no farther from q_ref on the pair's joints than the nearest member found by
+    dense sampling of θ_a over its range (every 2π shift of θ_b within its range).
+    """
+    from planner.ik import near
+
+    arm, ik = rounded(6, 0.0, 0)
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    q = lo + np.array([0.5, 0.5, 0.3, 0.5, 0.7, 0.5, 0.5]) * (hi - lo)
+    q[1], q[3], q[5] = 0.0, -1.0, 0.0
+    q_ref = lo + np.array([0.99, 0.5, 0.02, 0.4, 0.98, 0.55, 0.01]) * (hi - lo)
+    T = arm.fk(q)
+    seeds = []
+    real = near.reduced_solve
+
+    def capture(search, y, F, *args, **kwargs):
+        seeds.append(np.array(y, dtype=float))
+        return real(search, y, F, *args, **kwargs)
+
+    monkeypatch.setattr(near, "reduced_solve", capture)
+    ik._pair_members(T, q_ref, None, [q])
+    assert seeds
+    omega = pl.ik.numeric_lm.chain_of(arm).error_jacobian(q, T[:3, 3], T[:3, :3])[1][3:]
+    grid = np.linspace(0.0, 1.0, 200001)
+    for y in seeds:
+        assert np.all(y >= lo) and np.all(y <= hi), y.tolist()
+        for a, b in ((0, 2), (4, 6)):
+            s = float(np.sign(omega[:, a] @ omega[:, b]))
+            total = q[a] + s * q[b]
+            off = (y[a] + s * y[b] - total + math.pi) % (2.0 * math.pi) - math.pi
+            assert abs(off) <= 1e-12, (a, off)
+            ta = lo[a] + grid * (hi[a] - lo[a])
+            best = math.inf
+            for m in range(-3, 4):
+                tb = s * (total + 2.0 * math.pi * m - ta)
+                ok = (tb >= lo[b]) & (tb <= hi[b])
+                if ok.any():
+                    best = min(best, float(((ta[ok] - q_ref[a]) ** 2 + (tb[ok] - q_ref[b]) ** 2).min()))
+            got = (y[a] - q_ref[a]) ** 2 + (y[b] - q_ref[b]) ** 2
+            assert got <= best + 1e-9, (a, got, best)

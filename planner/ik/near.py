@@ -67,7 +67,6 @@ arm and orthogonal to the range of J, σ_min ~ 1e-12): not solutions, so not acc
 from __future__ import annotations
 
 import bisect
-import itertools
 import math
 from dataclasses import dataclass
 
@@ -87,6 +86,7 @@ from planner.ik.aligned import (
     split,
 )
 from planner.ik.polish import Polisher
+from planner.ik.srs.search import family_member
 from planner.ik.srs.structure import joint_lines
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
@@ -142,6 +142,15 @@ def _apart(rows: np.ndarray, known: np.ndarray, tol: float) -> np.ndarray:
         return rows
     gap = np.abs(rows[:, None, :] - known[None, :, :]).max(axis=2).min(axis=1)
     return rows[gap > tol]
+
+
+def _into(v: float, lo: float, hi: float, r: float) -> float:
+    """Return v shifted by a multiple of 2π into [lo, hi], the shift nearest r (none: clipped) [rad]."""
+    turn = 2.0 * math.pi
+    first = lo + (v - lo) % turn  # the lowest shift at or above lo
+    if first > hi:
+        return lo if lo - (first - turn) < first - hi else hi  # the nearer end
+    return first + turn * max(0.0, min(round((r - first) / turn), math.floor((hi - first) / turn)))
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -1161,9 +1170,12 @@ class NearIK:
         :func:`aligned_sets`), axes 1 and 3 (5 and 7) nearly coincide: the ideal arm's solutions
         keep only θ_a + s θ_b (s = ±1 the axes' relative sense), and the real arm's are a curve
         near that family, σ_min(J) ~ 1e-7, where the descents creep. Each such pair's member
-        nearest ref, θ_a = (w_a r_a + w_b (σ − s r_b)) / (w_a + w_b) for σ = θ_a + s θ_b + 2πk
-        (k = −1, 0, 1; clipped into the limits), seeds the reduced iteration (:func:`reduced_solve`,
-        F = the pairs' first joints), slid along its curve (:func:`slide`), descended, checked.
+        nearest ref within both joints' limits, on the best 2π line of the sum
+        (:func:`planner.ik.srs.search.family_member`: the weighted projection
+        θ_a = (w_a r_a + w_b (c − s r_b)) / (w_a + w_b) clipped to the line's box; where no line
+        meets both ranges, the member's own split), seeds the reduced iteration
+        (:func:`reduced_solve`, F = the pairs' first joints), slid along its curve
+        (:func:`slide`), descended, checked.
         At most :data:`_PAIR_SEEDS` distinct seeds, nearest ref first. Empty for other arms.
         """
         if self.structure != "srs":
@@ -1180,23 +1192,15 @@ class NearIK:
                 continue
             omega = search.error_jacobian(np.clip(x, lo, hi))[1][3:]
             F = np.zeros(7, dtype=bool)
-            options = []
+            y = np.clip(x, lo, hi)
             for a, b in pairs:
                 F[a] = True
                 sense = float(np.sign(omega[:, a] @ omega[:, b])) or 1.0
-                total = x[a] + sense * x[b]
-                choices = []
-                for k in (-1, 0, 1):
-                    sigma = total + 2.0 * math.pi * k
-                    ya = (wv[a] * ref[a] + wv[b] * (sigma - sense * ref[b])) / (wv[a] + wv[b])
-                    choices.append((a, b, ya, sense * (sigma - ya)))
-                options.append(choices)
-            for combo in itertools.product(*options):
-                y = x.copy()
-                for a, b, ya, yb in combo:
-                    y[a], y[b] = ya, yb
-                y = np.clip(y, lo, hi)
-                seeds.append((_dist(y, ref, w), y, F))
+                total = float(x[a] + sense * x[b])
+                ya = family_member(lo, hi, ref, wv, a, b, sense, total)
+                if not math.isnan(ya):  # (none within both ranges: x's own split, clipped)
+                    y[a], y[b] = ya, _into(sense * (total - ya), lo[b], hi[b], ref[b])
+            seeds.append((_dist(y, ref, w), y, F))
         seeds.sort(key=lambda c: c[0])
         out: list[np.ndarray] = []
         tried: list[np.ndarray] = []
