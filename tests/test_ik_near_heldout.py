@@ -9,7 +9,7 @@ check: FK to 1e-12 within the limits). ``nearest`` must be in the limits, reprod
 """
 
 import numpy as np
-from test_ik_near_rounded import pose_error
+from test_ik_near_rounded import pose_error, rounded  # noqa: F401 (the fixture)
 
 import planner as pl
 from planner.ik import analytic
@@ -55,4 +55,33 @@ def test_numeric_answer_descended_over_its_flat_set(iiwa14):
                   -2.1892124562442135])  # fmt: skip
     q_ref = np.array([2.313834178109822, -1.4802709559494194, 2.587191057006523, -0.25996658769503256,
                       -1.987881409748143, 0.7724908015092247, -1.5300950372222772])  # fmt: skip
+    check(iiwa14, ik, q, q_ref)
+
+
+def test_answer_moved_across_its_tolerance_band(rounded):  # noqa: F811
+    """6-decimal iiwa, θ2 ≈ θ6 ≈ 0 with the elbow bent (held-out seed 626262, pose 72; θ5 on its limit).
+
+    σ_min(J) = 4.6e-8 (2.4e-8 σ_max): nearest's descents stopped at 0.0115357503, another
+    descent's (from a random start) at 0.0115357343, 1.4e-8 rad away along θ1 − θ3, both
+    reproducing T to 4.7e-13; the band's nearest point (Polisher.descend_band) is nearer still.
+    """
+    arm, ik = rounded(6, 0.0, 0)
+    q = np.array([2.151186344967984, 1e-10, 2.3161829018164894, 0.872164752802618, -2.96706, -0.0,
+                  0.8820412408776113])  # fmt: skip
+    q_ref = np.array([2.1463763914604974, -0.0029053497875854146, 2.3242454583239756, 0.8710385783043907,
+                      -2.96706, 0.005950588124503897, 0.8818776928108141])  # fmt: skip
+    check(arm, ik, q, q_ref)
+
+
+def test_descent_stop_on_the_rtb_iiwa_at_the_shoulder_pair(iiwa14):
+    """The rtb iiwa 14, θ2 = 1e-12, θ6 = −1e-8, θ4 = −1.1 (held-out seed 626262, pose 65; θ3 on its limit).
+
+    nearest's descent stopped 5.5e-9 farther than the multistart truth's (σ_min(J) = 1.1e-4
+    σ_max): the band's step along J's null space went on, 1.7e-8 nearer than the truth.
+    """
+    ik = analytic(iiwa14)
+    q = np.array([0.26988024115121423, 1e-12, -2.9668, -1.0956420612137152, -0.6465586206536256, -1e-08,
+                  2.3252183167347056])  # fmt: skip
+    q_ref = np.array([0.24908678115874905, 0.05641440631922314, -2.9668, -1.2799027284433604,
+                      -0.816921809887203, 0.22877340740058155, 2.3849237762102047])  # fmt: skip
     check(iiwa14, ik, q, q_ref)

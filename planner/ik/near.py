@@ -866,9 +866,9 @@ class NearIK:
         NotConverged saying so; where some seed solved it, the numeric IK from q_ref competes
         on SRS arms (at aligned axes its local answer was nearer on 4 of 120 held-out poses).
         With θ2 or θ6 near 0 and the elbow bent, the pair families' members nearest q_ref
-        compete (:meth:`_pair_members`); the nearest three distinct answers, and the numeric IK's
-        wherever it ranks, are each descended over flat solution sets (:meth:`_flattened`) before
-        the nearest is returned.
+        compete (:meth:`_pair_members`); the nearest three distinct answers, and the numeric
+        IK's wherever it ranks, are each descended over flat solution sets (:meth:`_flattened`);
+        the nearest is settled and moved across its tolerance band (:meth:`_banded`).
         The answer is the real arm's locally nearest solution from the
         best seed, not proved its global nearest (benchmarks/ik_near.md counts how often the
         numeric IK's local answer was nearer).
@@ -1017,7 +1017,7 @@ class NearIK:
             if numeric is not None and all(np.abs(numeric - t).max() > _FOLD_SAME for t in tops):
                 tops.append(numeric)
             best = min((self._flattened(T, x, ref, w) for x in tops), key=lambda x: _dist(x, ref, w))
-            return self._settled(T, best, ref, w, doubtful=True)
+            return self._banded(T, self._settled(T, best, ref, w, doubtful=True), ref, w)
         return self._numeric(T, ref, w)
 
     def _flattened(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
@@ -1062,6 +1062,22 @@ class NearIK:
         if not near and not (doubtful and self._singularity(T, q) < _SINGULAR):
             return q
         p = self._polisher.settle(T, q, ref, weights=w, tol=0.1 * POSE_TOL)
+        if _dist(p, ref, w) < _dist(q, ref, w) and self._passes(T, p[None])[0]:
+            return p
+        return q
+
+    def _banded(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
+        """Return q, or q moved across its tolerance band toward ref when that passes and is nearer.
+
+        SRS arms (the doubtful answers of :meth:`nearest` only): near aligned axes J has
+        singular values ~1e-8 σ_max, and the solutions to :data:`_POLISHED_TOL` are a band
+        ~1e-5 rad wide across the self-motion, where the descents stop wherever they stop
+        (on a 6-decimal iiwa at θ2 ≈ θ6 ≈ 0, held-out seed 626262: 1.6e-8 farther than another
+        descent's stop, 4.8e-7 nearer after :meth:`Polisher.descend_band`).
+        """
+        if self.structure != "srs":
+            return q
+        p = self._polisher.descend_band(T, q, ref, weights=w, tol=_POLISHED_TOL)
         if _dist(p, ref, w) < _dist(q, ref, w) and self._passes(T, p[None])[0]:
             return p
         return q

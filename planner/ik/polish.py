@@ -40,6 +40,14 @@ is a seed, refined here on the arm's own kinematics. Notation as in
 * :meth:`Polisher.descend_flat` — where J is numerically rank-deficient (singular values
   below 1e-9 σ_max: the solutions near q a set of dimension > 1), the gradient of the same
   distance projected onto J's null space, restored by :meth:`finish`.
+* :meth:`Polisher.descend_band` — where J has singular values σ_i ≪ σ_max, the solutions to a
+  tolerance τ are a band ~τ/σ_i wide across the self-motion (5e-13 / 5e-8 = 1e-5 rad at an
+  SRS arm's θ2 ≈ θ6 ≈ 0 on a 6-decimal URDF), and where in it a descent stops decides the
+  distance to ~1e-8 (two descents 1.4e-8 rad apart, 1.6e-8 apart in distance). Each step
+  the minimizer of the distance over q + span N (N the singular vectors of σ_i ≤ 1e-4
+  σ_max and J's null space), restored along the other directions by truncated Gauss–Newton
+  (δ = J_k⁺ e), kept when it reproduces T to τ by :meth:`pose_error` nearer q_ref (halved
+  otherwise): the nearest point of the band, to first order.
 * :meth:`Polisher.pose_error` — the check, by the arm's Pinocchio forward kinematics
   (independent of the compiled chain the iterations use): position error ‖Δp‖ [m] and the
   largest rotation-matrix entry error (max |ΔR|), the larger of the two.
@@ -74,6 +82,10 @@ _SETTLE_CUTS = 8  # settle's step is cut to a quarter this many times before it 
 _SETTLE_GAIN = 2e-13  # settle stops where Newton's step would bring q_ref nearer by < half this [rad]
 _SINGULAR_RATIO = 1e-12  # σ_min / σ_max of J below which settle leaves q as it is
 _FLAT_RANK = 1e-9  # relative: J's singular values below this times the largest span descend_flat's null space
+_BAND_RANK = 1e-4  # relative: ... and below this, descend_band's near-null directions
+_BAND_ITERS = 12  # most steps of descend_band
+_BAND_CUTS = 30  # descend_band's step is halved at most this many times
+_BAND_RESTORE = 3  # truncated Gauss–Newton steps restoring each of its steps
 
 
 class Polisher:
@@ -248,6 +260,61 @@ class Polisher:
             else:
                 break
             q, best = x, dist(x)
+        return q
+
+    def descend_band(
+        self, T: np.ndarray, q: np.ndarray, q_ref: np.ndarray, *, weights=None, tol: float
+    ) -> np.ndarray:
+        """Move the solution q (n,) across its tolerance band toward q_ref (module docstring).
+
+        Returns a configuration within the limits reproducing T to ``tol`` (:meth:`pose_error`,
+        [m, rad]) at least as near q_ref in Σ w_j (q_j − r_j)² as q; q (clipped) where no step
+        is kept. Joints on a bound that the distance's gradient pushes out of it are held.
+        """
+        q = np.clip(np.array(q, dtype=float), self.lower, self.upper)
+        r = np.asarray(q_ref, dtype=float)
+        w = np.ones(q.shape[0]) if weights is None else np.maximum(np.asarray(weights, dtype=float), 0.0)
+        search = self._search(T)
+
+        def dist(x):
+            return float(w @ (x - r) ** 2)
+
+        best = dist(q)
+        if not self.pose_error(T, q[None])[0] <= tol:
+            return q
+        for _ in range(_BAND_ITERS):
+            g = w * (q - r)
+            free = ~(((q <= self.lower) & (g > 0.0)) | ((q >= self.upper) & (g < 0.0)))
+            _, J = search.error_jacobian(q)
+            _, sv, Vt = np.linalg.svd(J[:, free])
+            N = Vt[int((sv > _BAND_RANK * sv[0]).sum()) :].T
+            H = N.T @ (w[free, None] * N)
+            if not N.shape[1] or not np.linalg.matrix_rank(H) == N.shape[1]:
+                break
+            step = np.zeros(q.shape[0])
+            step[free] = -N @ np.linalg.solve(H, N.T @ g[free])  # argmin of the distance over q + span N
+            moved = None
+            for _ in range(_BAND_CUTS):
+                x = np.clip(q + step, self.lower, self.upper)
+                err = float(self.pose_error(T, x[None])[0])
+                for _ in range(_BAND_RESTORE):  # back onto e = 0 along the well-conditioned directions
+                    e, Jx = search.error_jacobian(x)
+                    U, sx, Vx = np.linalg.svd(Jx[:, free], full_matrices=False)
+                    k = int((sx > _BAND_RANK * sx[0]).sum())
+                    y = x.copy()
+                    y[free] += Vx[:k].T @ ((U[:, :k].T @ e) / sx[:k])
+                    y = np.clip(y, self.lower, self.upper)
+                    err_y = float(self.pose_error(T, y[None])[0])
+                    if not err_y < err:
+                        break
+                    x, err = y, err_y
+                if err <= tol and dist(x) < best:
+                    moved = x
+                    break
+                step *= 0.5
+            if moved is None:
+                break
+            q, best = moved, dist(moved)
         return q
 
     def settle(
