@@ -13,7 +13,6 @@ checked (pose to 1e-12, limits).
 import math
 
 import numpy as np
-import pytest
 from conftest import derandomized
 from hypothesis import given
 from hypothesis import strategies as st
@@ -101,13 +100,10 @@ def test_nearest_at_both_pairs_aligned(rounded, case):  # noqa: F811
     check(arm, ik, q, lo + u_ref * (hi - lo))
 
 
-@pytest.mark.xfail(
-    strict=True, reason="open: NearIK.nearest keeps the ideal arm's nearest, away from the pose's families"
-)
 def test_known_miss_ideal_closed_form_at_both_pairs(rounded):  # noqa: F811
     """Found by test_nearest_at_both_pairs_aligned with q_ref drawn on the limits (6 decimals).
 
-    θ2 = θ6 = 0, θ4 = −1, q_ref = the lower limits: nearest answers 5.107 (the norm ‖s − q_ref‖),
+    θ2 = θ6 = 0, θ4 = −1, q_ref = the lower limits: nearest answered 5.107 (the norm ‖s − q_ref‖),
     the ideal arm's (and the widened arm's) closed-form nearest, where q is at 3.566 and its
     descent 3.5019106014. The ideal arm's closed form is right for its own arm here: a ψ scan
     (20001 samples and log-spaced windows to 1e-14 around the extremes of both triples) and
@@ -117,9 +113,11 @@ def test_known_miss_ideal_closed_form_at_both_pairs(rounded):  # noqa: F811
     is ~6e-7 off the ideal arm's families: its solutions near them fix both splits, and none is
     near q (0.84 rad at the nearest). (SrsIK on the nominal iiwa 14 answers 3.471 for ITS fk(q),
     an exact family; for this T, 5.107 too.) The miss is NearIK's: its ideal seed is away from the
-    singular configuration, so NearIK._doubtful lets it stand without the pair families' seeds.
-    With _doubtful also true where the ideal arm's pose is within FAMILY_GAP of an aligned family,
-    NearIK answers 3.5019106036, still 2.2e-9 farther than the descent from q. Open (planner/ik/near.py).
+    singular configuration, so NearIK._doubtful let it stand without the pair families' seeds.
+    With _doubtful also true where the ideal arm's pose is within FAMILY_GAP of an aligned family
+    (NearIK._pair_extremes) NearIK answered 3.5019106036, still 2.2e-9 farther than the descent
+    from q, both inside the 5e-13 tolerance band across the self-motion; moved across it
+    (NearIK._banded), 3.5019105377.
     """
     arm, ik = rounded(6, 0.0, 0)
     lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)

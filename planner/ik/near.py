@@ -1526,7 +1526,28 @@ class NearIK:
         """
         if self._singularity(T, q) < _SINGULAR or bool(self._elbow_poses(T)):
             return True
-        return self.structure == "srs" and (bool(aligned_sets(q, self._small)) or self._aligned_pose(T))
+        return self.structure == "srs" and (
+            bool(aligned_sets(q, self._small)) or self._aligned_pose(T) or bool(self._pair_extremes(T))
+        )
+
+    def _pair_extremes(self, T: np.ndarray) -> list[float]:
+        """Return the ideal SRS arm's arm angles ψ where T's solutions have θ2 or θ6 near 0 (else []).
+
+        (:meth:`_doubtful`: the pair families' members then compete, :meth:`_pair_members`.)
+
+        The extremes of ψ ↦ U (:func:`planner.ik.srs.search.extremes`: cos of θ2 or θ6 from
+        0) with 1 − |U| ≤ FAMILY_GAP (1e-6), where the ideal arm's closed form has an aligned
+        pair's family (θ_a + s θ_b fixed) and the real arm's solutions, a deviation off it, a
+        curve near that family with σ_min(J) ~ 1e-7: a nearest elsewhere is doubtful there.
+        """
+        if self.structure != "srs":
+            return []
+        from planner.ik.srs.search import FAMILY_GAP, extremes
+
+        ps = self.ideal.form.setup(T[None])
+        if not ps.exists[0]:
+            return []
+        return [px for px, gap, *_ in extremes(ps.values[0]) if gap <= FAMILY_GAP]
 
     def _aligned_pose(self, T: np.ndarray) -> bool:
         """Return whether T's solutions on the ideal SRS arm are near aligned axes (:func:`aligned_sets`).
