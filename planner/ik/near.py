@@ -134,6 +134,7 @@ _LANDED_TRIED = 16  # ... of at most this many tried
 _PAIR_SEEDS = 4  # at most this many members of the pair families seed the reduced iteration (_pair_members)
 _FLAT_STARTS = 3  # the nearest this many distinct answers are descended over flat sets (_flattened)
 _FLAT_ROUNDS = 4  # rounds of the flat descent and the descent from the aligned answer (_flattened)
+_PAIR_SCREEN = 1e-2  # rad: _pair_extremes sets up the pose only where θ2 or θ6 can come this near 0
 
 
 def _apart(rows: np.ndarray, known: np.ndarray, tol: float) -> np.ndarray:
@@ -1540,7 +1541,7 @@ class NearIK:
         pair's family (θ_a + s θ_b fixed) and the real arm's solutions, a deviation off it, a
         curve near that family with σ_min(J) ~ 1e-7: a nearest elsewhere is doubtful there.
         """
-        if self.structure != "srs":
+        if self.structure != "srs" or not self._pair_possible(T):
             return []
         from planner.ik.srs.search import FAMILY_GAP, extremes
 
@@ -1571,6 +1572,32 @@ class NearIK:
             )
             <= limit
         )
+
+    def _pair_possible(self, T: np.ndarray) -> bool:
+        """Return whether T's elbow circle (ideal SRS arm) comes within :data:`_PAIR_SCREEN` of θ2 or θ6 = 0.
+
+        The cheap screen of :meth:`_pair_extremes` (its pose setup costs ~0.7 ms in NumPy).
+        With d = |W − S| (W the wrist centre, S the shoulder point), the elbows lie on a circle
+        about v = (W − S)/d: the upper arm at α from v, cos α = (l_u² + d² − l_f²)/(2 l_u d),
+        the forearm at α' from −v, cos α' = (l_f² + d² − l_u²)/(2 l_f d). The least angle of
+        the upper arm from the line of axis 1 (θ2 from 0) is min(|β − α|, |π − β − α|), β the
+        angle of v from axis 1; likewise of the forearm from axis 7 at the pose (θ6).
+        """
+        form, par = self.ideal.form, self.ideal.params
+        G = T @ form.Minv
+        v = G[:3, :3] @ form.W0 + G[:3, 3] - form.S
+        d = float(np.linalg.norm(v))
+        if not d > 0.0:
+            return True
+        lu, lf = par.upper_arm, par.forearm
+        axis1, axis7 = self._end_axes
+        for length, other, axis in ((lu, lf, axis1), (lf, lu, -(G[:3, :3] @ axis7))):
+            cos = (length * length + d * d - other * other) / (2.0 * length * d)
+            alpha = math.acos(min(max(cos, -1.0), 1.0))
+            beta = math.acos(min(max(float(axis @ v) / d, -1.0), 1.0))
+            if min(abs(beta - alpha), abs(math.pi - beta - alpha)) <= _PAIR_SCREEN:
+                return True
+        return False
 
     def _singularity(self, T: np.ndarray, q: np.ndarray) -> float:
         """Return how near q is to a singular configuration: 0 at one.
