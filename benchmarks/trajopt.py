@@ -47,13 +47,14 @@ then Drake's row on seed 0's hand positions.
 same ARMAR reach, 50 knots), each run a new Python process timed from inside (imports and
 arm apart), alternating: with the built NLP in the cache folder (deserialized), with a fresh
 folder holding only the compiled derivatives (the NLP built, then stored), the code of
-``--before PATH`` (another checkout of planner, when given: its NLP entries and ``.pyc``
-files made by one untimed process first), and Drake's ``KinematicTrajectoryOptimization``
+``--before PATH`` (another checkout of planner, when given), and Drake's ``KinematicTrajectoryOptimization``
 first solve (its whole program built and solved, when ``pydrake`` imports); and the second,
 warm, call of each process. Wall-clock medians, with the processes' CPU time
 (``time.process_time``: all threads, less inflated on a shared machine) and the calling
 thread's (``time.thread_time``) beside: more CPU than the calling thread's is other threads'
-work (BLAS, OpenMP) during the call.
+work (BLAS, OpenMP) during the call. Each tree's NLP entries and ``.pyc`` files are made by one
+untimed process first, with ``PYTHONDONTWRITEBYTECODE`` unset in the children: a user's Python
+writes them once, and a stale ``.pyc`` otherwise costs every child the modules' compilation.
 """
 
 from __future__ import annotations
@@ -502,14 +503,18 @@ def bench_first_call(repeat: int, before: str | None) -> list:
     libraries = getattr(nlp, "libraries", [])
     here = os.path.dirname(os.path.abspath(__file__))
     base = dict(os.environ)
+    base.pop("PYTHONDONTWRITEBYTECODE", None)
     root = os.path.dirname(here)
     base["PYTHONPATH"] = os.pathsep.join(filter(None, [root, base.get("PYTHONPATH")]))
     cases = {"NLP cache hit (deserialized)": None, "NLP cache miss (built, then stored)": "fresh"}
+    trees = [base]
     if before:
         cases["the code of --before"] = "before"
-        env = dict(base, PYTHONPATH=os.pathsep.join(filter(None, [before, os.environ.get("PYTHONPATH")])))
+        path = os.pathsep.join(filter(None, [before, os.environ.get("PYTHONPATH")]))
+        trees.append(dict(base, PYTHONPATH=path))
+    for env in trees:
         with tempfile.TemporaryDirectory() as cwd:
-            _child(_FIRST_CALL, env, cwd)  # untimed: its NLP entry and .pyc files exist
+            _child(_FIRST_CALL, env, cwd)  # untimed: the tree's NLP entry and .pyc files exist
     if _has_drake():
         cases["Drake KinematicTrajectoryOptimization (jerk bounds)"] = "drake"
     results: dict = {name: [] for name in cases}
