@@ -70,6 +70,7 @@ import numpy as np
 from planner.errors import InvalidInput
 
 __all__ = [
+    "check_margin",
     "MAX_STEPS",
     "MAX_KNOTS",
     "MAX_SAMPLES",
@@ -270,6 +271,27 @@ def check_positive(value, name: str, *, min: float | None = None, max: float | N
     if x <= 0 or (min is not None and x < min) or (max is not None and x > max):
         _fail(name, expected, value)
     return x
+
+
+def check_margin(margin, lower, upper) -> float:
+    """Check a margin to the joint limits [rad]: a real number m with 0 ≤ m < ½ min(upper − lower).
+
+    ``lower``, ``upper`` (n,) [rad]: the limits the margin shrinks at both ends (a closed
+    form's ``nearest(..., margin=m)`` searches within [lower + m, upper − m]). A bool, an
+    array, a string or an integer beyond float range is refused, as is NaN.
+    """
+    real = isinstance(margin, numbers.Real) and not isinstance(margin, (bool, np.bool_))
+    try:
+        m = float(margin) if real else math.nan
+    except OverflowError:
+        m = math.nan
+    half = 0.5 * float(np.min(np.asarray(upper, dtype=float) - np.asarray(lower, dtype=float)))
+    if not (0.0 <= m < half):
+        raise InvalidInput(
+            f"margin must be an angle in [0, {half:.4f}) rad (half the narrowest joint range), "
+            f"got {show(margin)}"
+        )
+    return m
 
 
 def check_count(value, name: str, *, min: int = 1, cap: int) -> int:

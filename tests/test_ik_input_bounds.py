@@ -247,12 +247,13 @@ def test_not_rigid_refuses_extreme_rotation_entries_without_overflow():
     assert _strict(srs_solver._not_rigid, Ts).tolist() == [False, True, True, True]
 
 
-# -- ArmarIK and PandaIK: the margin of nearest, ArmarIK.follow's options ------------------
+# -- ArmarIK, SrsIK and PandaIK: the margin of nearest, ArmarIK.follow's options ------------------
 ARMAR = pl.robots.armar7()
 ARMAR_IK = pl.ik.ArmarIK(ARMAR)
 Q_ARMAR = np.array([0.2, 0.3, -0.2, 0.9, 0.1, 0.2, -0.1])
 MARGINS = {  # the solver, a configuration and its pose
     "armar": (ARMAR, ARMAR_IK, Q_ARMAR, ARMAR.fk(Q_ARMAR)),
+    "srs": CLOSED["srs"],
     "panda": CLOSED["panda"],
 }
 

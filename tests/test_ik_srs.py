@@ -188,6 +188,34 @@ def test_nearest_is_the_minimum_of_a_dense_scan(case):
         assert np.linalg.norm(qn - q_ref) <= d.min() + 1e-9
 
 
+def test_nearest_with_a_margin_is_the_minimum_of_a_dense_scan_inside_it(case):
+    """nearest(margin=m) keeps every joint m inside its limits, no farther than a dense ψ scan of those.
+
+    The scan: the closed form's rows on 50001 ψ of every branch, kept where every joint is
+    within [lower + m, upper − m]. Where no row keeps the margin (a joint held on its limit),
+    the nearest within the full limits is returned.
+    """
+    arm, ik = case
+    m = 0.1
+    rng = np.random.default_rng(31)
+    psi = np.linspace(-np.pi, np.pi, 50001)
+    for _ in range(6):
+        q = rng.uniform(arm.lower + 2 * m, arm.upper - 2 * m)
+        T = arm.fk(q)
+        q_ref = rng.uniform(arm.lower, arm.upper)
+        Q = ik.form.angles(ik.form.setup(T[None]), psi[None], lower=ik.lower, upper=ik.upper)[0]
+        ok = np.all((Q >= ik.lower + m) & (Q <= ik.upper - m), axis=-1)
+        d = np.where(ok, np.linalg.norm(Q - q_ref, axis=-1), np.inf)
+        qn = ik.nearest(T, q_ref, margin=m)
+        assert pose_error(arm, qn, T) <= 1e-9
+        assert np.all(qn >= arm.lower + m - 1e-12) and np.all(qn <= arm.upper - m + 1e-12)
+        assert np.linalg.norm(qn - q_ref) <= min(d.min(), np.linalg.norm(q - q_ref)) + 1e-9
+    q = 0.5 * (arm.lower + arm.upper)
+    q[3] = arm.upper[3]  # the elbow on its limit: no solution of this pose keeps the margin
+    T = arm.fk(q)
+    np.testing.assert_array_equal(ik.nearest(T, q, margin=m), ik.nearest(T, q))
+
+
 def test_isolated_feasible_arm_angle_is_a_zero_width_interval(iiwa_nominal):
     arm = iiwa_nominal
     ik = SrsIK(arm)

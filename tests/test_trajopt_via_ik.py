@@ -18,6 +18,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+import planner as pl
 import planner.trajopt.min_jerk  # noqa: F401  (the module: the package exports the function)
 from planner.ik import analytic
 from planner.problems.tasks import optimal
@@ -206,3 +207,55 @@ def test_the_guess_times_the_free_via_points_by_the_moves(tmp_path):
         np.abs(np.diff(np.array([problem.q0, *configurations]), axis=0)) / problem.arm.v_max, axis=1
     )
     assert times[0] >= moves[0] and times[1] - times[0] >= moves[1]  # each move has its time at v_max
+
+
+@pytest.mark.parametrize("name", ["iiwa14", "iiwa7"])
+def test_via_configurations_of_srs_arms_keep_off_the_limits(name):
+    """``_off_the_limits`` on SRS arms (SrsIK's nearest with a margin): off the limits where the pose allows.
+
+    The configurations have joint 1 0.01 rad inside its lower limit, the others well inside;
+    the arm's self-motion moves joint 1 off it. The truth: the closed form's rows on a dense
+    ψ grid (50001 per branch) that keep every joint 0.05 rad inside, the nearest of them to
+    the seed; the answer reproduces the pose (Pinocchio FK), keeps the margin and is no
+    farther. With the elbow on its limit no solution keeps it: q comes back unchanged.
+    """
+    arm = getattr(pl.robots, name)()
+    ik = analytic(arm)
+    m = min_jerk_module._IK_MARGIN
+    psi = np.linspace(-np.pi, np.pi, 50001)
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        q = rng.uniform(arm.lower + 0.3, arm.upper - 0.3)
+        q[0] = arm.lower[0] + 0.01
+        T = arm.fk(q)
+        kept = min_jerk_module._off_the_limits(arm, T, q, q)
+        assert np.max(np.abs(arm.fk(kept) - T)) <= 1e-9
+        assert np.all(kept - arm.lower >= m - 1e-12) and np.all(arm.upper - kept >= m - 1e-12)
+        Q = ik.form.angles(ik.form.setup(T[None]), psi[None], lower=ik.lower, upper=ik.upper)[0]
+        ok = np.all((Q >= arm.lower + m) & (Q <= arm.upper - m), axis=-1)
+        assert np.linalg.norm(kept - q) <= np.min(np.linalg.norm(Q - q, axis=-1)[ok]) + 1e-9
+    q = 0.5 * (arm.lower + arm.upper)
+    q[3] = arm.upper[3]
+    np.testing.assert_array_equal(min_jerk_module._off_the_limits(arm, arm.fk(q), q, q), q)
+
+
+def test_via_configurations_of_a_near_srs_arm_keep_off_the_limits():
+    """The roboticstoolbox iiwa 14 (NearIK: its answer is the real arm's local one, not held to a margin).
+
+    Where NearIK's answer does not keep the margin, the numeric IK on the arm with its
+    limits shrunk by it does: each answer reproduces the pose (Pinocchio FK) 0.05 rad inside.
+    """
+    from conftest import rtb_urdf
+
+    arm = pl.robots.from_urdf(
+        rtb_urdf("xacro/kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf"), tip="tool0"
+    )
+    m = min_jerk_module._IK_MARGIN
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        q = rng.uniform(arm.lower + 0.3, arm.upper - 0.3)
+        q[0] = arm.lower[0] + 0.01
+        T = arm.fk(q)
+        kept = min_jerk_module._off_the_limits(arm, T, q, q)
+        assert np.max(np.abs(arm.fk(kept) - T)) <= 1e-9
+        assert np.all(kept - arm.lower >= m - 1e-12) and np.all(arm.upper - kept >= m - 1e-12)

@@ -18,7 +18,6 @@ q0 + Δq (10s³ − 15s⁴ + 6s⁵), of cost 720 ‖Δq‖² / T⁵ (Flash & Hog
 from __future__ import annotations
 
 import contextlib
-import inspect
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -899,25 +898,37 @@ def _off_the_limits(arm, T: np.ndarray, q_seed: np.ndarray, q: np.ndarray) -> np
     A via configuration on a limit can be passed only at rest in that joint; exactly on it
     the guess's QP through the configurations is infeasible (its knot and Bézier-point
     bounds are the limits moved inward by ``LIMIT_MARGIN``). When q (the IK nearest q_seed)
-    is within the margin of a limit and the arm's closed form (:func:`planner.ik.analytic`:
-    the Panda's and ARMAR's) finds a solution that keeps the margin, that one is returned
-    (its answer verified by the closed form); else q. Measured: the Panda pick-and-place of
-    approach 0.03 m, turned −6.6°, lowered 0.031 m had joints 2 and 6 on their limits at the
-    pre-grasp, the lift and the pre-place (the nearest IK to q0 on another branch), and no
-    grid solved; with the margin it solves on 51 knots.
+    is within the margin of a limit, the arm's closed form (:func:`planner.ik.analytic`:
+    ``nearest(..., margin=)``, the global nearest that keeps it on ARMAR, the Panda and SRS
+    arms) is asked first; where it has none that keeps the margin (NearIK's answer is the
+    real arm's local one and may not) or the arm has no closed form, the numeric IK on the
+    arm with its limits shrunk by the margin, from q_seed. The first answer that keeps the
+    margin is returned (each verified by its IK: the pose within 1e-10); else q. Measured: the
+    Panda pick-and-place of approach 0.03 m, turned −6.6°, lowered 0.031 m had joints 2 and 6
+    on their limits at the pre-grasp, the lift and the pre-place (the nearest IK to q0 on
+    another branch), and no grid solved; with the margin it solves on 51 knots.
     """
+    from planner.ik import solve_numeric
     from planner.ik.analytic import closed_form_of
 
-    if _keeps(arm, q, _IK_MARGIN):
+    if _keeps(arm, q, _IK_MARGIN) or np.any(arm.upper - arm.lower <= 2.0 * _IK_MARGIN):
         return q
     solver = closed_form_of(arm)
-    if solver is None or "margin" not in inspect.signature(solver.nearest).parameters:
-        return q
-    try:
-        kept = np.asarray(solver.nearest(T, q_seed, margin=_IK_MARGIN), dtype=float)
-    except PlannerError:
-        return q
-    return kept if _keeps(arm, kept, (1.0 - 1e-9) * _IK_MARGIN) else q
+    for closed in (True, False):
+        if closed and solver is None:
+            continue
+        try:
+            if closed:
+                kept = solver.nearest(T, q_seed, margin=_IK_MARGIN)
+            else:
+                inner = arm.with_limits(lower=arm.lower + _IK_MARGIN, upper=arm.upper - _IK_MARGIN)
+                kept = solve_numeric(inner, T, q_seed, closed_form=False)
+        except PlannerError:
+            continue
+        kept = np.asarray(kept, dtype=float)
+        if _keeps(arm, kept, (1.0 - 1e-9) * _IK_MARGIN):
+            return kept
+    return q
 
 
 def _keeps(arm, q: np.ndarray, margin: float) -> bool:

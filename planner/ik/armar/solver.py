@@ -11,7 +11,6 @@ of intervals (:mod:`planner.ik.armar.intervals`), and choices in it are 1-D prob
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import replace
 
 import numpy as np
@@ -24,10 +23,10 @@ from planner._checks import (
     as_vector,
     check_count,
     check_flag,
+    check_margin,
     check_number,
     fmt,
     fmt_vector,
-    show,
 )
 from planner.errors import InvalidInput, SolverError, Unreachable
 from planner.ik.armar.closed_form import (
@@ -465,17 +464,7 @@ class ArmarIK:
 
     def _shrunk(self, margin) -> ArmarIK:
         """Return this solver with every joint range shrunk by ``margin`` rad at both ends (cached)."""
-        real = isinstance(margin, numbers.Real) and not isinstance(margin, (bool, np.bool_))
-        try:  # a real number (not a bool, an array or a string) within float range
-            m = float(margin) if real else math.nan
-        except OverflowError:
-            m = math.nan
-        half = 0.5 * float(np.min(self.upper - self.lower))
-        if not (0.0 <= m < half):
-            raise InvalidInput(
-                f"margin must be an angle in [0, {half:.4f}) rad (half the narrowest joint range), "
-                f"got {show(margin)}"
-            )
+        m = check_margin(margin, self.lower, self.upper)
         if m not in self._inner:
             inner = object.__new__(ArmarIK)
             inner.__dict__.update(self.__dict__)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 
 import numpy as np
 
@@ -22,8 +21,8 @@ from planner._checks import (
     as_pose,
     as_vector,
     check_count,
+    check_margin,
     check_number,
-    show,
 )
 from planner.errors import InvalidInput, Unreachable
 from planner.ik.panda import native
@@ -376,17 +375,7 @@ class PandaIK:
 
     def _shrunk(self, margin) -> PandaIK:
         """Return this solver with every joint range shrunk by ``margin`` rad at both ends (cached)."""
-        real = isinstance(margin, numbers.Real) and not isinstance(margin, (bool, np.bool_))
-        try:  # a real number (not a bool, an array or a string) within float range
-            m = float(margin) if real else math.nan
-        except OverflowError:
-            m = math.nan
-        half = 0.5 * float(np.min(self.upper - self.lower))
-        if not (0.0 <= m < half):
-            raise InvalidInput(
-                f"margin must be an angle in [0, {half:.4f}) rad (half the narrowest joint range), "
-                f"got {show(margin)}"
-            )
+        m = check_margin(margin, self.lower, self.upper)
         if m not in self._inner:
             p = dataclasses.replace(self.params, lower=self.lower + m, upper=self.upper - m)
             inner = object.__new__(PandaIK)

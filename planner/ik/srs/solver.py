@@ -22,6 +22,7 @@ from planner._checks import (
     as_pose,
     as_vector,
     check_count,
+    check_margin,
     check_number,
     check_positive,
 )
@@ -149,6 +150,7 @@ class SrsIK:
         # seeds for another arm, where the exact set's nearest is the better seed
         self.band = not arm.name.endswith("-ideal")
         self._near = (math.inf, math.inf)  # set by _closed_nearest
+        self._inner: dict[float, SrsIK] = {}  # margin → this arm's solver with shrunk limits (nearest)
         lo, hi = 2.0 * (self.form._K0 - self.form._rho4), 2.0 * (self.form._K0 + self.form._rho4)
         self._reach = (math.sqrt(max(lo, 0.0)), math.sqrt(max(hi, 0.0)))  # |W − S| range [m]
 
@@ -382,7 +384,7 @@ class SrsIK:
         return sols
 
     # -- choices in the redundancy ---------------------------------------------------
-    def nearest(self, T, q_ref, *, weights=None, collision=None) -> np.ndarray:
+    def nearest(self, T, q_ref, *, weights=None, margin: float = 0.0, collision=None) -> np.ndarray:
         """Return the solution (7,) nearest to q_ref.
 
         The solution minimizes Σ_j w_j (θ_j − q_ref_j)² over every
@@ -401,6 +403,10 @@ class SrsIK:
         next, and when none passes, to those members and the local solve from q_ref.
         Raises :class:`Unreachable` when the pose has no solution within the limits.
 
+        ``margin`` [rad] ≥ 0 keeps every joint at least that far inside its limits: the same
+        search on the arm with every range shrunk by ``margin`` at both ends (:meth:`_shrunk`);
+        when no solution keeps that margin, the nearest within the full limits is returned.
+
         With ``collision`` (a :class:`~planner.collision.CollisionModel` of this arm), the
         nearest solution that is also collision-free on the exact model
         (:func:`planner.ik.collision_free.nearest`): this one when it is free.
@@ -408,14 +414,31 @@ class SrsIK:
         if collision is not None:
             from planner.ik.collision_free import nearest
 
-            return nearest(self, T, q_ref, collision, weights=weights)
+            extra = {"margin": margin} if margin else {}
+            return nearest(self, T, q_ref, collision, weights=weights, **extra)
         T = self._pose(T)
         ref = self.arm.check_q(q_ref, "q_ref")
         w = np.ones(7) if weights is None else as_vector(weights, 7, "weights")
         if np.any(w < 0):
             raise InvalidInput(f"weights must be ≥ 0, got {w.tolist()}")
+        if type(margin) not in (int, float) or margin != 0:  # anything but a plain 0: checked
+            try:
+                return self._shrunk(margin).nearest(T, ref, weights=w)
+            except Unreachable:
+                pass  # no solution keeps the margin: the nearest within the full limits
         q, _, _ = self._nearest(T, ref, w)
         return self._to_solution(T, q)
+
+    def _shrunk(self, margin) -> SrsIK:
+        """Return the solver of this arm with every joint range shrunk by ``margin`` rad at both ends.
+
+        ``SrsIK(arm.with_limits(lower + m, upper − m))``, built once per margin: its answers
+        are its own checked solutions, so they keep the margin.
+        """
+        m = check_margin(margin, self.lower, self.upper)
+        if m not in self._inner:
+            self._inner[m] = SrsIK(self.arm.with_limits(lower=self.lower + m, upper=self.upper - m))
+        return self._inner[m]
 
     def _to_solution(self, T, q) -> np.ndarray:
         """Return q (7,), polished onto T within the limits when it misses T by more than SOLUTION_TOL.
