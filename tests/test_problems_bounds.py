@@ -146,10 +146,12 @@ TIGHT = {"approach": 0.092, "retreat": 0.119, "durations": (1.5, 4.5, 5.0), "tur
 
 
 def test_a_tight_segment_takes_a_finer_grid(tmp_path, monkeypatch):
-    """Every planned grid failing, a grid with two knot spacings within the least slack is tried.
+    """The first grid failing, the grids with two knot spacings within the least slack go first.
 
-    The slack is each segment's duration less its bound's chain τ (recomputed here); the
-    shipped durations leave enough on the planned grids, and a reach too short gets none.
+    The slack is each segment's duration less its bound's chain τ (recomputed here). The tight
+    reach: no planned grid fits, the finer one is tried second, the other planned ones after
+    it. The shipped durations leave enough on the planned grids (their order kept), and a
+    reach too short gets no finer grid (the planned order).
     """
     import planner.trajopt as trajopt
 
@@ -167,24 +169,25 @@ def test_a_tight_segment_takes_a_finer_grid(tmp_path, monkeypatch):
             optimal(problem, problem.task)
         K, T = problem.task.knots, problem.task.duration
         planned = [K, 2 * K - 1, 4 * K - 3]
-        assert tried[:3] == planned and len(tried) == 3 + extra
+        assert len(tried) == 3 + extra
         slack = min(
             b.duration - _tau(b.configurations, problem.arm.v_max)
             for b in segment_bounds(problem, problem.task)
         )
         if extra:
-            assert tried[-1] == 2 * planned[-1] - 1
-            assert 2 * T / (tried[-1] - 1) <= slack < 2 * T / (planned[-1] - 1)
-        elif slack > 0:
-            assert 2 * T / (planned[-1] - 1) <= slack
+            assert tried == [K, 2 * planned[-1] - 1, *planned[1:]]
+            assert 2 * T / (tried[1] - 1) <= slack < 2 * T / (planned[-1] - 1)
+        else:
+            assert tried == planned
+            assert slack <= 0 or 2 * T / (planned[-1] - 1) <= slack
 
 
 @pytest.mark.slow
 def test_the_tight_variant_solves_on_the_finer_grid(tmp_path):
-    """The reach of 1.5 s: infeasible on 23, 45 and 89 knots, solved (verified) on 177 (≈ 2 min)."""
+    """The reach of 1.5 s: infeasible on 23 knots, solved (verified) on 177 (≈ 1 min; 45 and 89 not tried)."""
     from tests.test_problems_pick_variants import verify
 
     problem = load(panda_variant(tmp_path, **TIGHT))
     traj = optimal(problem, problem.task)
-    assert traj.info["knots_tried"] == [23, 45, 89, 177]
+    assert traj.info["knots_tried"] == [23, 177]
     verify(problem, traj)

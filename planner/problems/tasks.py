@@ -363,10 +363,15 @@ def optimal(problem: Problem, task: Task, **options) -> Trajectory:
     :class:`~planner.errors.InfeasibleProblem`, or :class:`~planner.errors.NotConverged`, an
     IPOPT search that ends infeasible at its iteration limit) on 2K − 1 knots, up to
     :data:`REFINEMENTS` times and :data:`planner._checks.MAX_KNOTS` (module docstring: why a
-    finer grid can be feasible); then, when the segments' lower bounds
-    (:func:`planner.problems.bounds.segment_bounds`) leave a segment less slack than two knot
-    spacings, on the finer grid :func:`_finer_grid` gives (up to :data:`EXTRA_REFINEMENTS`
-    more halvings). ``options``: further keywords of ``min_jerk`` (``joint_weight``). The answer
+    finer grid can be feasible). After the first grid fails, the segments' lower bounds
+    (:func:`planner.problems.bounds.segment_bounds`, ~0.7 s for the Panda's pick-and-place)
+    decide the order of the rest: a grid whose two knot spacings exceed the least slack of a
+    segment (:func:`_fits`) is tried only after those that fit, and where none of the planned
+    grids fits, the finer grid :func:`_finer_grid` gives (up to :data:`EXTRA_REFINEMENTS` more
+    halvings) comes first. (Measured on a held-out Panda variant, reach 1.5 s against its bound
+    of 1.27 s, load ~4: 23, 45 and 89 knots failed in 4.7, 12.8 and 18.2 s wall before 177
+    solved in 49.7 s; now 45 and 89 wait behind 177.) ``options``: further keywords of
+    ``min_jerk`` (``joint_weight``). The answer
     is ``min_jerk``'s, verified by it (limits at every time, via points within tolerance);
     ``info["knots"]`` the grid it was found on, ``info["knots_tried"]`` the grids tried.
     When no grid gives a motion, raises InfeasibleProblem (every grid infeasible) or
@@ -380,11 +385,15 @@ def optimal(problem: Problem, task: Task, **options) -> Trajectory:
     while len(grids) <= REFINEMENTS and 2 * grids[-1] - 1 <= _checks.MAX_KNOTS:
         grids.append(2 * grids[-1] - 1)
     failed: list[tuple[int, SolverError]] = []
-    bounds = None  # the segments' lower bounds: computed once every planned grid has failed
+    bounds = None  # the segments' lower bounds: computed once the first grid has failed
     k = 0
     while k < len(grids):
         K = grids[k]
         k += 1
+        if failed and bounds is None:
+            bounds = segment_bounds(problem, task) or []
+            grids[k - 1 :] = _ordered(bounds, task.duration, grids[k - 1 :], finest=grids[-1])
+            K = grids[k - 1]
         try:
             traj = min_jerk(
                 problem.arm,
@@ -399,10 +408,9 @@ def optimal(problem: Problem, task: Task, **options) -> Trajectory:
             )
         except (InfeasibleProblem, NotConverged) as exc:
             failed.append((K, exc))
-            if k == len(grids) and bounds is None:
+            if k == len(grids) and bounds is None:  # the only grid: its bounds decide a finer one
                 bounds = segment_bounds(problem, task) or []
-                finer = _finer_grid(bounds, task.duration, K)
-                grids.extend([] if finer is None else [finer])
+                grids.extend(_ordered(bounds, task.duration, [], finest=K))
             continue
         traj.info["knots_tried"] = [K for K, _ in failed] + [K]
         return traj
@@ -414,6 +422,33 @@ def optimal(problem: Problem, task: Task, **options) -> Trajectory:
         status=failed[-1][1].status,
         solver=failed[-1][1].solver,
     )
+
+
+def _fits(bounds: list, duration: float, knots: int) -> bool:
+    """Tell whether two knot spacings 2 T / (K − 1) of ``knots`` are within every segment's slack.
+
+    The slack of a segment is d − τ (:func:`_finer_grid`); False without bounds.
+    """
+    if not bounds:
+        return False
+    slack = min(b.duration - b.bound - b.allowance for b in bounds)
+    return 2.0 * duration / (knots - 1) <= slack
+
+
+def _ordered(bounds: list, duration: float, grids: list[int], *, finest: int) -> list[int]:
+    """Return the grids to try, those that fit the segments' slack (:func:`_fits`) first.
+
+    ``grids`` (knot counts, coarsest first) keep their order within each group. Where none
+    fits, :func:`_finer_grid` of ``finest`` (the finest grid planned) goes first when it
+    exists. Without bounds, ``grids`` as given.
+    """
+    if not bounds:
+        return list(grids)
+    fit = [K for K in grids if _fits(bounds, duration, K)]
+    if not fit:
+        finer = _finer_grid(bounds, duration, finest)
+        fit = [] if finer is None else [finer]
+    return fit + [K for K in grids if K not in fit]
 
 
 def _finer_grid(bounds: list, duration: float, knots: int) -> int | None:
