@@ -209,20 +209,13 @@ def test_the_guess_times_the_free_via_points_by_the_moves(tmp_path):
     assert times[0] >= moves[0] and times[1] - times[0] >= moves[1]  # each move has its time at v_max
 
 
-@pytest.mark.parametrize("name", ["iiwa14", "iiwa7"])
-def test_via_configurations_of_srs_arms_keep_off_the_limits(name):
-    """``_off_the_limits`` on SRS arms (SrsIK's nearest with a margin): off the limits where the pose allows.
+def _kept_off_the_limits(arm):
+    """Yield (q, T, _off_the_limits's answer) for 4 seeded q with joint 1 0.01 rad inside its lower limit.
 
-    The configurations have joint 1 0.01 rad inside its lower limit, the others well inside;
-    the arm's self-motion moves joint 1 off it. The truth: the closed form's rows on a dense
-    ψ grid (50001 per branch) that keep every joint 0.05 rad inside, the nearest of them to
-    the seed; the answer reproduces the pose (Pinocchio FK), keeps the margin and is no
-    farther. With the elbow on its limit no solution keeps it: q comes back unchanged.
+    The other joints are well inside; each answer is checked to reproduce T (Pinocchio FK,
+    1e-9) and to keep every joint ``_IK_MARGIN`` inside the limits.
     """
-    arm = getattr(pl.robots, name)()
-    ik = analytic(arm)
     m = min_jerk_module._IK_MARGIN
-    psi = np.linspace(-np.pi, np.pi, 50001)
     rng = np.random.default_rng(7)
     for _ in range(4):
         q = rng.uniform(arm.lower + 0.3, arm.upper - 0.3)
@@ -231,6 +224,23 @@ def test_via_configurations_of_srs_arms_keep_off_the_limits(name):
         kept = min_jerk_module._off_the_limits(arm, T, q, q)
         assert np.max(np.abs(arm.fk(kept) - T)) <= 1e-9
         assert np.all(kept - arm.lower >= m - 1e-12) and np.all(arm.upper - kept >= m - 1e-12)
+        yield q, T, kept
+
+
+@pytest.mark.parametrize("name", ["iiwa14", "iiwa7"])
+def test_via_configurations_of_srs_arms_keep_off_the_limits(name):
+    """``_off_the_limits`` on SRS arms (SrsIK's nearest with a margin): off the limits where the pose allows.
+
+    The arm's self-motion moves joint 1 off its limit (:func:`_kept_off_the_limits`). The
+    truth: the closed form's rows on a dense ψ grid (50001 per branch) that keep every joint
+    0.05 rad inside, the nearest of them to the seed; the answer is no farther. With the
+    elbow on its limit no solution keeps it: q comes back unchanged.
+    """
+    arm = getattr(pl.robots, name)()
+    ik = analytic(arm)
+    m = min_jerk_module._IK_MARGIN
+    psi = np.linspace(-np.pi, np.pi, 50001)
+    for q, T, kept in _kept_off_the_limits(arm):
         Q = ik.form.angles(ik.form.setup(T[None]), psi[None], lower=ik.lower, upper=ik.upper)[0]
         ok = np.all((Q >= arm.lower + m) & (Q <= arm.upper - m), axis=-1)
         assert np.linalg.norm(kept - q) <= np.min(np.linalg.norm(Q - q, axis=-1)[ok]) + 1e-9
@@ -243,19 +253,11 @@ def test_via_configurations_of_a_near_srs_arm_keep_off_the_limits():
     """The roboticstoolbox iiwa 14 (NearIK: its answer is the real arm's local one, not held to a margin).
 
     Where NearIK's answer does not keep the margin, the numeric IK on the arm with its
-    limits shrunk by it does: each answer reproduces the pose (Pinocchio FK) 0.05 rad inside.
+    limits shrunk by it does (:func:`_kept_off_the_limits` checks each answer).
     """
     from conftest import rtb_urdf
 
     arm = pl.robots.from_urdf(
         rtb_urdf("xacro/kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf"), tip="tool0"
     )
-    m = min_jerk_module._IK_MARGIN
-    rng = np.random.default_rng(7)
-    for _ in range(4):
-        q = rng.uniform(arm.lower + 0.3, arm.upper - 0.3)
-        q[0] = arm.lower[0] + 0.01
-        T = arm.fk(q)
-        kept = min_jerk_module._off_the_limits(arm, T, q, q)
-        assert np.max(np.abs(arm.fk(kept) - T)) <= 1e-9
-        assert np.all(kept - arm.lower >= m - 1e-12) and np.all(arm.upper - kept >= m - 1e-12)
+    assert len(list(_kept_off_the_limits(arm))) == 4
