@@ -44,6 +44,32 @@ settings.register_profile("repeatable", derandomize=True, database=None)
 settings.register_profile("explore")
 settings.load_profile("explore" if os.environ.get("PLANNER_HYPOTHESIS") == "explore" else "repeatable")
 
+
+def pytest_collection_finish(session) -> None:
+    """Start the collected modules' early work: each module's ``start_early()``, once.
+
+    A module whose test waits on a child process (the API fuzz, ~40 s) starts it here, so that
+    it runs on the machine's other core beside the tests before it; ``stop_early()`` ends it
+    at the session's end (:func:`pytest_sessionfinish`). Not in a pytest-xdist worker: each
+    worker collects every test, and only the one that runs it should start the work.
+    """
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    for module in {id(m): m for m in (getattr(item, "module", None) for item in session.items) if m}.values():
+        start = getattr(module, "start_early", None)
+        if callable(start):
+            start()
+            _EARLY.append(module)
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    """End the early work that no test waited for (:func:`pytest_collection_finish`)."""
+    while _EARLY:
+        _EARLY.pop().stop_early()
+
+
+_EARLY: list = []
+
 #: The arm, start and target of a small HOAP-2 hand-position reach (4 joints): the sections
 #: that the tests' own problem files share (each adds its name, [vite], controllers, ...).
 HOAP2_REACH = """[robot]

@@ -1652,19 +1652,59 @@ def _limit_memory() -> None:
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
 
 
-@pytest.fixture(scope="module")
-def fuzz_failures() -> dict[str, str]:
-    """The whole table in a child process under RLIMIT_AS = 3 GiB: {signature: example}."""
-    proc = subprocess.run(
+#: The fuzz's child process and its output files, once started (:func:`start_early`).
+_CHILD: list = []
+
+
+def start_early() -> None:
+    """Start the whole table in a child process under RLIMIT_AS = 3 GiB (once).
+
+    The suite's conftest calls this right after collection when the fuzz test is collected,
+    so that the child (~40 s) runs on the machine's other core beside the tests before it;
+    :func:`stop_early` ends it at the session's end if no test waited for it.
+    """
+    if _CHILD:
+        return
+    out, err = tempfile.TemporaryFile("w+"), tempfile.TemporaryFile("w+")
+    proc = subprocess.Popen(
         [sys.executable, os.path.abspath(__file__), "--json"],
-        capture_output=True,
+        stdout=out,
+        stderr=err,
         text=True,
-        timeout=600,
         preexec_fn=_limit_memory,
         cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
     )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    _CHILD.extend([proc, out, err])
+
+
+def stop_early() -> None:
+    """Kill the child of :func:`start_early` if it still runs, and close its output files."""
+    if _CHILD:
+        proc, out, err = _CHILD
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        out.close()
+        err.close()
+        _CHILD.clear()
+
+
+@pytest.fixture(scope="module")
+def fuzz_failures() -> dict[str, str]:
+    """The whole table's failures, {signature: example}, from the child of :func:`start_early`."""
+    start_early()
+    proc, out, err = _CHILD
+    try:
+        proc.wait(timeout=600)
+    except subprocess.TimeoutExpired:
+        stop_early()
+        raise
+    out.seek(0)
+    err.seek(0)
+    stdout, stderr = out.read(), err.read()
+    stop_early()
+    assert proc.returncode == 0, stderr[-3000:]
+    return json.loads(stdout.strip().splitlines()[-1])
 
 
 def _show(failures: dict[str, str]) -> str:
