@@ -622,10 +622,21 @@ class _Bounds:
         # rows()'s Jacobians, by (point, joint)
         self._jacobians: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._determined: dict[tuple[frozenset, int], bool] = {}  # determined()'s answers, by points
+        self._values: tuple[bytes, np.ndarray] = b"", np.zeros(0)  # values()' last C and its points
+        self._stacked: tuple[tuple, tuple] = (), ()  # stacked()'s last active set and its rows
 
     def values(self, C: np.ndarray) -> np.ndarray:
-        """Return the Bézier points (3N + 1, n) of control points C (N + 3, n) (linear in C)."""
-        return self.points @ C
+        """Return the Bézier points (3N + 1, n) of control points C (N + 3, n) (linear in C), read-only.
+
+        The last C's are kept: a step asks them at the same C up to five times (the line
+        search's projections and its accepted point, the next step's settling and QP).
+        """
+        key = C.tobytes()
+        if key != self._values[0]:
+            V = self.points @ C
+            V.flags.writeable = False
+            self._values = key, V
+        return self._values[1]
 
     def rows(self, spline: Spline, C: np.ndarray) -> list[_Rows]:
         """Return the active bounds' rows b_pj(C) − bound (one each), Jacobian from :data:`_BEZIER`.
@@ -650,6 +661,24 @@ class _Bounds:
             row[0, j::n] = self.coefficient_matrix[p]
             self._jacobians[p, j] = row, window
         return self._jacobians[p, j]
+
+    def stacked(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Return (points, joints, bound values, rows (·, P n)) of the active bounds, in their order.
+
+        Each row the point's coefficients on its joint's columns (constant); kept for the last
+        active set (the line search's projections ask the same one again and again).
+        """
+        key = tuple(self.active)
+        if key != self._stacked[0]:
+            points, joints, sides = (np.array(column, dtype=int) for column in zip(*key, strict=True))
+            held = np.where(sides > 0, self.hi[points, joints], self.lo[points, joints])
+            block = np.zeros((len(key), self.P * self.lo.shape[1]))
+            n = self.lo.shape[1]
+            block[np.arange(len(key))[:, None], joints[:, None] + n * np.arange(self.P)] = (
+                self.coefficient_matrix[points]
+            )
+            self._stacked = key, (points, joints, held, block)
+        return self._stacked[1]
 
     def residuals(self, V: np.ndarray) -> list[float]:
         """Return b_pj − bound of every active bound, at the points V (3N + 1, n)."""
@@ -781,6 +810,7 @@ class _Problem:
         self.eye = np.eye(n)
         self.functions = functions
         self._control_point_fk: _Buffered | None = None
+        self._evaluated: tuple[bytes, float, np.ndarray] = b"", 0.0, np.zeros(0)  # cost()'s last (C, f, Y)
         M = len(self.position_rows)
         if M:  # the hand rows' FK functions mapped over them: one call each
             self.point = _Buffered(functions["point"].map(M))
@@ -795,21 +825,30 @@ class _Problem:
         return self._control_point_fk
 
     def cost(self, C: np.ndarray) -> float:
-        """Return f(C), normalized."""
+        """Return f(C), normalized.
+
+        Kept with C's pieces for :meth:`gradient` at the same C (the line search's accepted
+        point is the next iterate: its cost and pieces are not computed again).
+        """
+        return self._evaluate(C)[0]
+
+    def _evaluate(self, C: np.ndarray) -> tuple[float, np.ndarray]:
+        """Return (f, the pieces Y (N, 4, n)) of C, and keep them (:meth:`cost`)."""
         Y = self.spline.pieces(C)
         hand = float(np.sum(self.cost_map(Y.reshape(len(Y), -1).T, self.h)[0]))
-        return hand + self.w * self.h * float(np.sum(Y[:, 3] ** 2))
+        f = hand + self.w * self.h * float(np.sum(Y[:, 3] ** 2))
+        self._evaluated = C.tobytes(), f, Y
+        return f, Y
 
     def gradient(self, C: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        """Return (f, ∇_C f (N + 3, n), the pieces Y (N, 4, n) of C)."""
+        """Return (f, ∇_C f (N + 3, n), the pieces Y (N, 4, n) of C); f, Y as :meth:`cost` kept them at C."""
         sp, n, h = self.spline, self.n, self.h
-        Y = sp.pieces(C)
+        key, f, Y = self._evaluated
+        if key != C.tobytes():
+            f, Y = self._evaluate(C)
         N = len(Y)
-        flat = Y.reshape(N, -1).T
-        hand = float(np.sum(self.cost_map(flat, h)[0]))
-        grad_y = self.jac_map(flat, h, np.zeros(0))[0].reshape(N, 4, n)
+        grad_y = self.jac_map(Y.reshape(N, -1).T, h, np.zeros(0))[0].reshape(N, 4, n)
         grad_y[:, 3] += 2 * self.w * h * Y[:, 3]
-        f = hand + self.w * h * float(np.sum(Y[:, 3] ** 2))
         grad_window = np.einsum("ab,kaj->kbj", sp.B, grad_y)
         grad = np.zeros_like(C)
         for a in range(4):
@@ -872,12 +911,9 @@ class _Problem:
         if active:
             bounds = self.bounds
             assert bounds is not None  # active is empty without bounds
-            g[self.size :] = bounds.residuals(bounds.values(C))
-            points, joints, _ = np.array(
-                active
-            ).T  # each row: the point's coefficients on its joint's columns
-            rows = self.size + np.arange(len(active))[:, None]
-            A[rows, joints[:, None] + n * np.arange(sp.P)] = bounds.coefficient_matrix[points]
+            points, joints, held, block = bounds.stacked()
+            g[self.size :] = bounds.values(C)[points, joints] - held
+            A[self.size :] = block
         return g, A
 
     def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
