@@ -226,10 +226,10 @@ class Spline:
 
     def control_points(self, c: np.ndarray, q0: np.ndarray, q_end: np.ndarray | None) -> np.ndarray:
         """Return C (N + 3, n) from the variables c (P, n), the start q0 and a fixed end q_end."""
-        C = self.E @ c
-        C[:3] = q0
-        if not self.end_free:
-            C[self.layout.intervals :] = q_end
+        N, P = self.layout.intervals, self.P
+        C = np.empty((N + 3, c.shape[1]))
+        C[:3], C[3 : 3 + P] = q0, c  # the same values as E @ c with the fixed rows set
+        C[3 + P :] = c[-1] if self.end_free else q_end
         return C
 
     def variables(self, C: np.ndarray) -> np.ndarray:
@@ -680,9 +680,12 @@ class _Bounds:
             self._stacked = key, (points, joints, held, block)
         return self._stacked[1]
 
-    def residuals(self, V: np.ndarray) -> list[float]:
+    def residuals(self, V: np.ndarray) -> np.ndarray:
         """Return b_pj − bound of every active bound, at the points V (3N + 1, n)."""
-        return [float(V[p, j] - (self.hi[p, j] if side > 0 else self.lo[p, j])) for p, j, side in self.active]
+        if not self.active:
+            return np.zeros(0)
+        points, joints, held, _ = self.stacked()
+        return V[points, joints] - held
 
     def unheld(self) -> np.ndarray:
         """Return the mask (3N + 1, n) of the movable points the active set does not hold."""
@@ -911,9 +914,8 @@ class _Problem:
         if active:
             bounds = self.bounds
             assert bounds is not None  # active is empty without bounds
-            points, joints, held, block = bounds.stacked()
-            g[self.size :] = bounds.values(C)[points, joints] - held
-            A[self.size :] = block
+            g[self.size :] = bounds.residuals(bounds.values(C))
+            A[self.size :] = bounds.stacked()[3]
         return g, A
 
     def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1561,7 +1563,7 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
     working = None if pb.bounds is None else list(pb.bounds.active)
     held = 0 if working is None else len(working)
     # the working bounds' residuals r_b at C (within _ON of 0) and their term in the Lagrangian
-    r_b = np.zeros(0) if pb.bounds is None else np.array(pb.bounds.residuals(pb.bounds.values(C)))
+    r_b = np.zeros(0) if pb.bounds is None else pb.bounds.residuals(pb.bounds.values(C))
     lam_b = lam[m : m + held]
     merit_0 = f + float(lam_b @ r_b)
     slope -= float(lam_b @ r_b)  # along αd the bounds' rows go to (1 − α) r_b
