@@ -893,30 +893,50 @@ class _Problem:
         repeats a variable block, in the order :meth:`Spline.gather` adds them): 55 µs a call
         against 86 µs group by group (interleaved, seed 4 given, 6 hand rows and 5 active bounds).
         """
-        sp, n = self.spline, self.n
+        g, state = self.stacked_values(C, s)
+        return g, self.stacked_jacobian(state)
+
+    def stacked_values(self, C: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, tuple]:
+        """Return :meth:`stacked_rows`' g, and what :meth:`stacked_jacobian` takes for its Jacobian.
+
+        Apart: the line search's last projection at a trial point (converged, or abandoned)
+        uses the values alone (1 of its ~5 calls per trial point).
+        """
+        n = self.n
         active = [] if self.bounds is None else self.bounds.active
         ks, bs, _, Q = self._points(C, s)
         g = np.empty(self.size + len(active))
-        values = []  # the Jacobian's entries, in the scatter's order
+        J = None
         if self.position_rows:
             P_all, J_all = self.point_jacobian(Q[self.position_rows].T)
             g[self._position_index] = (P_all.reshape(-1, 3) - self._position_values).ravel()
             J = J_all.reshape(-1, n, 3).transpose(0, 2, 1)  # (M, 3, n)
-            values.append((J[:, :, None, :] * bs[self.position_rows][:, None, :, None]).ravel())
         if self._joint_rows:
             g[self._joint_index] = (Q[self._joint_rows] - self._joint_values).ravel()
-            values.append(np.repeat(bs[self._joint_rows][:, None, :], n, axis=1).ravel())
-        index, used = self._scatter(ks)
-        A = np.zeros((g.size, sp.P * n))
-        A[: self.size] = np.bincount(
-            index, weights=np.concatenate(values)[used], minlength=self.size * sp.P * n
-        ).reshape(self.size, sp.P * n)
         if active:
             bounds = self.bounds
             assert bounds is not None  # active is empty without bounds
             g[self.size :] = bounds.residuals(bounds.values(C))
-            A[self.size :] = bounds.stacked()[3]
-        return g, A
+        return g, (ks, bs, J, len(active))
+
+    def stacked_jacobian(self, state: tuple) -> np.ndarray:
+        """Return :meth:`stacked_rows`' Jacobian from :meth:`stacked_values`' ``state``."""
+        ks, bs, J, held = state
+        sp, n = self.spline, self.n
+        values = []  # the Jacobian's entries, in the scatter's order
+        if J is not None:
+            values.append((J[:, :, None, :] * bs[self.position_rows][:, None, :, None]).ravel())
+        if self._joint_rows:
+            values.append(np.repeat(bs[self._joint_rows][:, None, :], n, axis=1).ravel())
+        index, used = self._scatter(ks)
+        A = np.empty((self.size + held, sp.P * n))
+        A[: self.size] = np.bincount(
+            index, weights=np.concatenate(values)[used], minlength=self.size * sp.P * n
+        ).reshape(self.size, sp.P * n)
+        if held:
+            assert self.bounds is not None  # nothing held without bounds
+            A[self.size :] = self.bounds.stacked()[3]
+        return A
 
     def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return (flat indices into the rows' Jacobian (m, P n), mask of the entries on variables) at ks.
@@ -1587,7 +1607,7 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
         first, since = np.inf, 0  # the rows' residual at the trial point (or where bounds last joined)
         for _ in range(_PROJECTIONS if _ordered(s_try) else 0):
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
-            g_try, A_try = pb.stacked_rows(C_try, s_try)
+            g_try, state = pb.stacked_values(C_try, s_try)  # the Jacobian below, where a correction follows
             carried = g_try.size - m - (0 if working is None else len(working))  # rows of bounds held here
             off = float(
                 np.max(np.abs(np.concatenate([g_try[:m], g_try[g_try.size - carried :]])), initial=0.0)
@@ -1597,7 +1617,8 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
             first, since = min(first, off), since + 1
             if off <= _PROJECTED:
                 if working is not None and pb.bounds.activate_beyond(C_try):  # type: ignore[union-attr]
-                    g_try, A_try = pb.stacked_rows(C_try, s_try)
+                    g_try, state = pb.stacked_values(C_try, s_try)
+                    A_try = pb.stacked_jacobian(state)
                     new = g_try.size - X.shape[1]  # the bounds just added: one row each, last
                     added = A_try[g_try.size - new :]
                     X = np.hstack([X, _solve(kkt.factor, added.T)])
@@ -1611,6 +1632,7 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
             target = np.concatenate(
                 [g_try[:m], g_try[m : m + held] - (1.0 - alpha) * r_b, g_try[g_try.size - carried :]]
             )
+            A_try = pb.stacked_jacobian(state)
             try:
                 c_try = c_try - (X @ np.linalg.solve(A_try @ X, target)).reshape(P, n)
             except np.linalg.LinAlgError:  # dependent rows at the trial point: a shorter step
