@@ -168,3 +168,44 @@ def test_the_working_set_keeps_the_schur_complement_of_its_rows(seed, m_s, chang
     d_c, d_s, lam = kkt.step(r_c, r_s, r_g)
     scale = max(1.0, float(np.max(np.abs(truth))))
     np.testing.assert_allclose(np.r_[d_c, d_s, lam], truth, rtol=0.0, atol=1e-7 * scale)
+
+
+def test_the_working_set_grows_its_rows_as_bounds_join(monkeypatch):
+    """A working set started with room for 1 bound holds 12 joins as one with room for every bound.
+
+    Truth: the same joins into a working set with the room (``_ROOM``) for every bound: its
+    rows A, H⁻¹Aᵀ and K, to the bit (the same products), and the growth kept the rows in order.
+    """
+    from types import SimpleNamespace
+
+    import planner.trajopt.hand_newton as hn
+
+    rng = np.random.default_rng(7)
+    n, layout = 2, Layout(2, 17)
+    spline = Spline(layout, end_free=True)
+    N, P = layout.intervals, spline.P
+    M = rng.normal(size=(N, 4 * n, 4 * n))
+    blocks = (np.einsum("kij,klj->kil", M, M) + 1e-1 * np.eye(4 * n)).reshape(N, 4, n, 4, n)
+    factor = np.linalg.cholesky(_dense(spline, blocks))
+    ab = np.zeros((4 * n, P * n))
+    for d in range(4 * n):
+        ab[d, : P * n - d] = np.diagonal(factor, -d)
+    A_via = rng.normal(size=(3, P * n))
+    H_time = np.zeros((P * n, 0)), np.zeros((0, 0))
+    lo, hi = np.full((3 * N + 1, n), -1.0), np.ones((3 * N + 1, n))
+    candidates = [(int(p), 0) for p in np.nonzero(hn._Bounds(spline, lo, hi).movable)[0][::4]]
+    sets = []
+    for room in (1, lo.size):
+        monkeypatch.setattr(hn, "_ROOM", room)
+        bounds = hn._Bounds(spline, lo, hi)
+        work = hn._WorkingSet(SimpleNamespace(bounds=bounds, n=n), ab, A_via, np.zeros((3, 0)), H_time)
+        for p, j in candidates[:12]:
+            if not bounds.determined(p, j):
+                work.add((p, j, 1))
+        sets.append((work, list(bounds.active)))
+    (grown, active), (roomy, active_roomy) = sets
+    assert active == active_roomy and len(active) > 1
+    assert len(grown.A) < len(roomy.A)  # the first grew (twice the room at each fill), the second did not
+    np.testing.assert_array_equal(grown.A[: grown.m], roomy.A[: roomy.m])
+    np.testing.assert_array_equal(grown.XT[: grown.m], roomy.XT[: roomy.m])
+    np.testing.assert_array_equal(grown.K, roomy.K)

@@ -141,6 +141,9 @@ _PROJECTED = 1e-12
 #: after 5 more), one rose first (0.03 → 0.05, then 2e-16 after 4 more).
 _STALLED = 4
 _DIVERGED = 1e-9
+#: Rows for bounds joining a step QP's working set beyond those it starts with (:class:`_WorkingSet`;
+#: it grows where more join; the benchmark's 12 hand-position cases at w = 1e-4: at most 8 more).
+_ROOM = 64
 #: LAPACK's LU factorization and solve (:class:`_Kkt`), as ``scipy.linalg.lu_factor`` and
 #: ``lu_solve`` call them.
 _GETRF, _GETRS = get_lapack_funcs(("getrf", "getrs"), (np.zeros(1),))
@@ -1665,12 +1668,12 @@ class _Kkt:
             solved = both[:, : A.shape[0]], both[:, A.shape[0] :]
         self.X, self.Xs = solved
         K = _schur(A, A_s, H_cs, H_ss, *solved) if schur is None else schur
-        self.scale = 1.0 / np.sqrt(np.maximum(np.max(np.abs(K), axis=1, initial=0.0), 1e-300))
+        self.scale = 1.0 / np.sqrt(np.maximum(np.abs(K).max(axis=1, initial=0.0), 1e-300))
         lu, piv, _ = _GETRF(self.scale[:, None] * K * self.scale)  # info > 0: an exact zero pivot, below
         self.lu = lu, piv
-        pivots = np.abs(np.diag(lu))
-        tiny = np.min(pivots, initial=1.0) <= 1e-14 * np.max(pivots, initial=1.0)
-        if not np.all(np.isfinite(lu)) or tiny:
+        pivots = np.abs(lu.diagonal())
+        tiny = pivots.min(initial=1.0) <= 1e-14 * pivots.max(initial=1.0)
+        if tiny or not np.isfinite(lu).all():
             raise LinAlgError("the rows are linearly dependent")
 
     def step(self, r_c, r_s, r_g, *, y=None):
@@ -1714,9 +1717,11 @@ class _WorkingSet:
         self.factor, self.bounds, self.n = factor, bounds, n
         self.A_s, (self.H_cs, self.H_ss) = A_s, H_time
         self.m_s, self.m_via = A_s.shape[1], A_via.shape[0]
-        size, width = self.m_via + bounds.lo.size, A_via.shape[1]  # at most every bound held
-        self.A, self.XT = np.empty((size, width)), np.empty((size, width))
         held = [(p, j) for p, j, _ in bounds.active]
+        # room for _ROOM more bounds, grown by add() where more join (room for every bound, 2.8 MB
+        # each for ARMAR at 50 knots, was allocated anew at every step)
+        size, width = min(self.m_via + len(held) + _ROOM, self.m_via + bounds.lo.size), A_via.shape[1]
+        self.A, self.XT = np.empty((size, width)), np.empty((size, width))
         columns = [A_via.T, self.H_cs, *(bounds.jacobian(p, j, n)[0][0] for p, j in held)]
         solved = _solve(factor, np.column_stack(columns))
         self.Xs = solved[:, self.m_via : self.m_via + self.m_s]
@@ -1742,6 +1747,8 @@ class _WorkingSet:
         self.bounds.active.append(bound)
         self.unheld[p, j] = False
         m, x = self.m, self.solved(p, j)
+        if m == len(self.A):  # full: twice the room
+            self.A, self.XT = (np.vstack([M, np.empty_like(M)]) for M in (self.A, self.XT))
         self.A[m], self.XT[m] = self.bounds.jacobian(p, j, self.n)[0][0], x
         self.m = m + 1
         column = -(self.A[: m + 1] @ x)
