@@ -626,7 +626,8 @@ class _Bounds:
         self._jacobians: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._determined: dict[tuple[frozenset, int], bool] = {}  # determined()'s answers, by points
         self._values: tuple[bytes, np.ndarray] = b"", np.zeros(0)  # values()' last C and its points
-        self._stacked: tuple[tuple, tuple] = (), ()  # stacked()'s last active set and its rows
+        self._stacked: tuple[tuple, tuple] = (), ()  # stacked()'s last active set and its arrays
+        self._rows: tuple[tuple, np.ndarray] = (), np.zeros(0)  # jacobian_rows()' last active set and rows
 
     def values(self, C: np.ndarray) -> np.ndarray:
         """Return the Bézier points (3N + 1, n) of control points C (N + 3, n) (linear in C), read-only.
@@ -665,29 +666,37 @@ class _Bounds:
             self._jacobians[p, j] = row, window
         return self._jacobians[p, j]
 
-    def stacked(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Return (points, joints, bound values, rows (·, P n)) of the active bounds, in their order.
-
-        Each row the point's coefficients on its joint's columns (constant); kept for the last
-        active set (the line search's projections ask the same one again and again).
-        """
+    def stacked(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (points, joints, bound values) of the active bounds in their order (kept: the last set)."""
         key = tuple(self.active)
         if key != self._stacked[0]:
             points, joints, sides = (np.array(column, dtype=int) for column in zip(*key, strict=True))
             held = np.where(sides > 0, self.hi[points, joints], self.lo[points, joints])
-            block = np.zeros((len(key), self.P * self.lo.shape[1]))
+            self._stacked = key, (points, joints, held)
+        return self._stacked[1]
+
+    def jacobian_rows(self) -> np.ndarray:
+        """Return the active bounds' Jacobian (·, P n) in their order, kept for the last active set.
+
+        Each row the point's coefficients on its joint's columns (constant): the line search's
+        projections ask the same set again and again.
+        """
+        key = tuple(self.active)
+        if key != self._rows[0]:
+            points, joints, _ = self.stacked()
             n = self.lo.shape[1]
+            block = np.zeros((len(key), self.P * n))
             block[np.arange(len(key))[:, None], joints[:, None] + n * np.arange(self.P)] = (
                 self.coefficient_matrix[points]
             )
-            self._stacked = key, (points, joints, held, block)
-        return self._stacked[1]
+            self._rows = key, block
+        return self._rows[1]
 
     def residuals(self, V: np.ndarray) -> np.ndarray:
         """Return b_pj − bound of every active bound, at the points V (3N + 1, n)."""
         if not self.active:
             return np.zeros(0)
-        points, joints, held, _ = self.stacked()
+        points, joints, held = self.stacked()
         return V[points, joints] - held
 
     def unheld(self) -> np.ndarray:
@@ -938,7 +947,7 @@ class _Problem:
         ).reshape(self.size, sp.P * n)
         if held:
             assert self.bounds is not None  # nothing held without bounds
-            A[self.size :] = self.bounds.stacked()[3]
+            A[self.size :] = self.bounds.jacobian_rows()
         return A
 
     def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
