@@ -63,6 +63,8 @@ def test_stacked_rows_are_the_rows_and_their_jacobian(arm, seed, end_free):
     g_rows, rows, _ = pb.evaluate_rows(C, s, jacobian=True)
     assert g.shape == (pb.size + 3,) and A.shape == (g.size, sp.P * pb.n)
     assert np.array_equal(g, g_rows) and np.array_equal(A, np.vstack([r.A for r in rows]))
+    # both from one scatter: against each group's Jacobian gathered from its window, to the bit
+    assert np.array_equal(A, np.vstack([sp.gather(r.window, r.k) for r in rows]))
     c = sp.variables(C)
     eps = 1e-6
     for d in np.random.default_rng(seed).standard_normal((3, *c.shape)):

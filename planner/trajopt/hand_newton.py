@@ -149,6 +149,9 @@ _ROOM = 64
 _GETRF, _GETRS = get_lapack_funcs(("getrf", "getrs"), (np.zeros(1),))
 #: LAPACK's banded Cholesky solve, as ``scipy.linalg.cho_solve_banded`` calls it (:func:`_solve`).
 (_PBTRS,) = get_lapack_funcs(("pbtrs",), (np.zeros(1),))
+#: LAPACK's LU solve of a square system (the line search's corrections: the same values to the bit
+#: as ``numpy.linalg.solve`` on 3000 random systems of 3–60 rows, ~4 µs a call against ~7).
+(_GESV,) = get_lapack_funcs(("gesv",), (np.zeros(1),))
 
 
 def _solve(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -998,13 +1001,14 @@ class _Problem:
         windows = C[window_rows]
         return k_all, b_all, windows, (b_all[:, None, :] @ windows)[:, 0]
 
-    def _row_groups(self, C: np.ndarray, s: np.ndarray, lam=None) -> list[tuple]:
+    def _row_groups(self, C: np.ndarray, s: np.ndarray, lam=None) -> tuple[list[tuple], tuple]:
         """Return per row group (k, b, window, g, D, H): its values and derivatives in q at C, s.
 
         k the interval, b (4,) the basis of its derivative order at its time, window C[k : k + 4],
         g the row's value, D (rows, n) ∂g/∂q; with ``lam`` (m,), H (n, n) the curvature of the
         hand position weighted by its multipliers (position rows; else None). The hand
-        positions of every position row in one call of the mapped FK functions.
+        positions of every position row in one call of the mapped FK functions. Also
+        :meth:`stacked_jacobian`'s state for the rows' Jacobian (no bounds).
         """
         n = self.n
         ks, bs, windows, Q = self._points(C, s)
@@ -1028,7 +1032,8 @@ class _Problem:
             else:
                 g, D = Q[r] - value, self.eye
             out.append((int(ks[r]), bs[r], windows[r], g, D, Hp))
-        return out
+        J = J_all.reshape(-1, n, 3).transpose(0, 2, 1) if self.position_rows else None  # (M, 3, n)
+        return out, (ks, bs, J, 0)
 
     def evaluate_rows(self, C, s, *, jacobian: bool = False, lam=None, blocks=None, free=None):
         """Return the rows' values at control points C and times s, with their derivatives on request.
@@ -1045,14 +1050,18 @@ class _Problem:
         m_s = len(free_index)
         H_cs, H_ss = np.zeros((sp.P * n, m_s)), np.zeros((m_s, m_s))
         values = []
+        groups, state = self._row_groups(C, s, lam)
+        # every group's Jacobian in c from one scatter (the same values as Spline.gather's, group
+        # by group: tests/test_trajopt_hand_newton_rows.py), each group's rows a view of it
+        A_all = self.stacked_jacobian(state) if jacobian or lam is not None else None
         for r, ((_, _, i), order, (k, b, window, g, D, Hp)) in enumerate(
-            zip(self.rows, self.orders, self._row_groups(C, s, lam), strict=True)
+            zip(self.rows, self.orders, groups, strict=True)
         ):
             values.append(g)
-            if not jacobian and lam is None:
+            if A_all is None:
                 continue
             jac_window = D[:, None, :] * b[None, :, None]
-            A = sp.gather(jac_window, k)
+            A = A_all[self.offsets[r] : self.offsets[r + 1]]
             ds = np.zeros(g.size)
             j = free_index.get(i) if i is not None else None
             if j is not None:
@@ -1645,10 +1654,10 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
                 [g_try[:m], g_try[m : m + held] - (1.0 - alpha) * r_b, g_try[g_try.size - carried :]]
             )
             A_try = pb.stacked_jacobian(state)
-            try:
-                c_try = c_try - (X @ np.linalg.solve(A_try @ X, target)).reshape(P, n)
-            except np.linalg.LinAlgError:  # dependent rows at the trial point: a shorter step
+            _, _, correction, info = _GESV(A_try @ X, target)
+            if info != 0:  # dependent rows at the trial point: a shorter step
                 break
+            c_try = c_try - (X @ correction).reshape(P, n)
         alpha /= 2.0
     if working is not None:
         pb.bounds.active = working  # type: ignore[union-attr]  # working is None without bounds
