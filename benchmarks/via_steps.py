@@ -23,6 +23,16 @@ line search observed. Per step it prints:
 The last line per case sums it up. Normalized costs (``hand_newton``'s f). With ``--run N``, at
 given times also a dense trust-region run on the exact Hessian without the joint bounds
 (:func:`_trust_region_run`), against Newton's without them from the same start.
+
+    python benchmarks/via_steps.py --ab OTHER.py [--rounds 7]   (e.g. OTHER.py from
+                                   git show main:planner/trajopt/hand_newton.py)
+
+Instead: the CPU of :func:`planner.trajopt.hand_newton.newton` against another version of
+its module, on the same captured calls, interleaved in one process (per case the two
+alternate, the order swapped every round; ``time.thread_time``, one BLAS thread as ``newton``
+sets it): per case both medians, their ratio, the steps, the cost's relative difference and
+whether the answers' knots are the same to the bit (:func:`_ab`). With ``--split``, the CPU
+of each part of the step instead (:func:`_split`; of OTHER.py's where ``--ab`` names one).
 """
 
 from __future__ import annotations
@@ -316,6 +326,119 @@ def _compare_runs(arm, a, k, max_iter: int) -> None:
     )
 
 
+def _load(path: str):
+    """Return the module of another version of ``hand_newton`` from its file ``path``."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("planner.trajopt.hand_newton_other", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def _ab(arm, calls: list, other, rounds: int) -> None:
+    """Print this tree's ``newton`` against ``other``'s on ``calls``: CPU medians of ``rounds``."""
+    import os
+    import time
+
+    modules = {"other": other, "this": hn}
+    for module in modules.values():  # the functions built (or loaded) before the clock
+        module.newton(arm, *calls[0][2][1:], **calls[0][3])
+    cpu: dict = {(name, i): [] for name in modules for i in range(len(calls))}
+    answers: dict = {}
+    for r in range(rounds):
+        for i, (_, _, a, k) in enumerate(calls):
+            for name in ("other", "this") if (r + i) % 2 == 0 else ("this", "other"):
+                start = time.thread_time()
+                answers[name, i] = modules[name].newton(arm, *a[1:], **k)
+                cpu[name, i].append(time.thread_time() - start)
+    print(f"load: {os.getloadavg()}, {rounds} rounds")
+    totals: dict = {"other": [], "this": []}
+    for i, (seed, times, _, _) in enumerate(calls):
+        medians = {name: 1e3 * float(np.median(cpu[name, i])) for name in modules}
+        for name in modules:
+            totals[name].append(medians[name])
+        a, b = answers["other", i], answers["this", i]
+        if a is None or b is None:
+            print(f"  {seed} {times}: declined ({'other' if a is None else 'this'})")
+            continue
+        knots = "same" if np.array_equal(a["x"], b["x"]) else f"{np.max(np.abs(a['x'] - b['x'])):.1e} apart"
+        print(
+            f"  {seed} {times}: steps {a['iterations']}/{b['iterations']}, CPU {medians['other']:.1f}"
+            f" / {medians['this']:.1f} ms ({medians['this'] / medians['other']:.3f}), cost"
+            f" {(b['f'] - a['f']) / abs(a['f']):+.1e} relative, knots {knots}, KKT"
+            f" {a['kkt_residual']:.1e} / {b['kkt_residual']:.1e}"
+        )
+    for name in ("other", "this"):
+        v = np.array(totals[name])
+        count = int(np.sum(v <= 100))
+        print(f"  {name}: sum {v.sum():.1f} ms, median {np.median(v):.1f} ms, <= 100 ms: {count}")
+
+
+#: The parts of a step (:func:`_split`): (module attribute, or _Problem method) → label.
+_PARTS = {
+    "_qp_step": "QP",
+    "_line_search": "line search",
+    "hessian_blocks": "exact interval Hessians",
+    "gauss_newton_blocks": "Gauss-Newton blocks",
+    "_factor": "factorizations (exact)",
+    "_gauss_newton_factor": "factorizations (Gauss-Newton)",
+    "evaluate_rows": "rows, Jacobians, curvature",
+    "gradient": "gradient",
+    "_hand_path_start": "start",
+}
+
+
+def _split(arm, calls: list, rounds: int, module) -> None:
+    """Print the CPU of each part of ``newton`` (:data:`_PARTS`): per case the median of ``rounds``, summed.
+
+    Each part timed by ``time.thread_time`` around its call: the line search's includes its
+    cost and rows, and a part called inside another counts in both (the Gauss–Newton blocks
+    in their factorization, the rows in the start). The wrappers add ~2 µs a call.
+    """
+    import time
+
+    spent: dict = {}
+    originals = {}
+    for name in _PARTS:
+        owner = module._Problem if hasattr(module._Problem, name) else module
+        originals[name] = owner, getattr(owner, name)
+
+    def timed(name, fn):
+        def wrapper(*args, **kwargs):
+            start = time.thread_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[name] = spent.get(name, 0.0) + time.thread_time() - start
+
+        return wrapper
+
+    module.newton(arm, *calls[0][2][1:], **calls[0][3])
+    rows: dict = {}
+    try:
+        for name, (owner, fn) in originals.items():
+            setattr(owner, name, timed(name, fn))
+        for _ in range(rounds):
+            for i, (_, _, a, k) in enumerate(calls):
+                spent.clear()
+                start = time.thread_time()
+                module.newton(arm, *a[1:], **k)
+                rows.setdefault(i, []).append(dict(spent, total=time.thread_time() - start))
+    finally:
+        for name, (owner, fn) in originals.items():
+            setattr(owner, name, fn)
+    labels = [*_PARTS, "total"]
+    sums = dict.fromkeys(labels, 0.0)
+    for i in rows:
+        for label in labels:
+            sums[label] += float(np.median([r.get(label, 0.0) for r in rows[i]]))
+    for label in labels:
+        print(f"  {_PARTS.get(label, label)}: {1e3 * sums[label]:.1f} ms ({sums[label] / sums['total']:.1%})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=6)
@@ -323,8 +446,18 @@ def main() -> None:
     parser.add_argument(
         "--run", type=int, default=0, help="also a trust-region run of this many iterations (given times)"
     )
+    parser.add_argument("--ab", default="", help="another hand_newton.py: CPU against it, interleaved")
+    parser.add_argument("--split", action="store_true", help="the CPU of each part of the step (of --ab's)")
+    parser.add_argument("--rounds", type=int, default=7, help="rounds of --ab and --split (medians)")
     args = parser.parse_args()
     arm = pl.robots.armar7()
+    if args.ab or args.split:
+        calls = [c for c in _captured_calls(args.seeds) if not args.only or args.only == f"{c[0]} {c[1]}"]
+        if args.split:  # of the other module where one is given
+            _split(arm, calls, args.rounds, _load(args.ab) if args.ab else hn)
+        else:
+            _ab(arm, calls, _load(args.ab), args.rounds)
+        return
     for seed, times, a, k in _captured_calls(args.seeds):
         if args.only and args.only != f"{seed} {times}":
             continue
