@@ -565,12 +565,16 @@ class _Buffered:
         for i, o in enumerate(self.out):
             self.buffer.set_res(i, memoryview(o))
 
-    def __call__(self, *values) -> list[np.ndarray]:
-        """Return copies of the outputs at the inputs (arrays, read column-major)."""
+    def __call__(self, *values, copy: bool = True) -> list[np.ndarray]:
+        """Return copies of the outputs at the inputs (arrays, read column-major).
+
+        ``copy=False``: the buffers themselves, valid until the next call (the 49 interval
+        Hessians of ARMAR, 307 kB, are read once, at once).
+        """
         for a, value in zip(self.args, values, strict=True):
             a[:] = np.ravel(value, order="F")
         self.run()
-        return [o.copy() for o in self.out]
+        return [o.copy() for o in self.out] if copy else self.out
 
 
 @dataclass
@@ -876,7 +880,8 @@ class _Problem:
     def hessian_blocks(self, Y: np.ndarray) -> np.ndarray:
         """Return the Hessian of f in C as interval blocks (N, 4, n, 4, n), from the pieces Y (N, 4, n)."""
         N, n = len(Y), self.n
-        hess_y = self.hess_map(Y.reshape(N, -1).T, self.h)[0].reshape(N, 4 * n, 4 * n)  # symmetric
+        out = self.hess_map(Y.reshape(N, -1).T, self.h, copy=False)[0]  # read at once: no copy
+        hess_y = out.reshape(N, 4 * n, 4 * n)  # symmetric
         return (self.B_n.T @ hess_y @ self.B_n + self.jerk_hessian).reshape(N, 4, n, 4, n)
 
     def gauss_newton_blocks(self, Y: np.ndarray) -> np.ndarray:
@@ -890,7 +895,8 @@ class _Problem:
         0.45 ms forming JᵀJ (4n × 4n) first and Bᵀ(·)B after).
         """
         N, n = len(Y), self.n
-        J = self.residual_map(Y.reshape(N, -1).T, self.h)[0].reshape(N, 4 * n, 6).transpose(0, 2, 1)
+        out = self.residual_map(Y.reshape(N, -1).T, self.h, copy=False)[0]  # read at once: no copy
+        J = out.reshape(N, 4 * n, 6).transpose(0, 2, 1)
         JB = J @ self.B_n  # (N, 6, 4n): the residuals' Jacobian in C[k : k + 4]
         return (self.h * (JB.transpose(0, 2, 1) @ JB) + self.jerk_hessian).reshape(N, 4, n, 4, n)
 
