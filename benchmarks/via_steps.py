@@ -32,7 +32,8 @@ its module, on the same captured calls, interleaved in one process (per case the
 alternate, the order swapped every round; ``time.thread_time``, one BLAS thread as ``newton``
 sets it): per case both medians, their ratio, the steps, the cost's relative difference and
 whether the answers' knots are the same to the bit (:func:`_ab`). With ``--split``, the CPU
-of each part of the step instead (:func:`_split`; of OTHER.py's where ``--ab`` names one).
+of each part of the step instead (:func:`_split`; and OTHER.py's, interleaved, where ``--ab``
+names one).
 """
 
 from __future__ import annotations
@@ -391,20 +392,22 @@ _PARTS = {
 }
 
 
-def _split(arm, calls: list, rounds: int, module) -> None:
-    """Print the CPU of each part of ``newton`` (:data:`_PARTS`): per case the median of ``rounds``, summed.
+def _split(arm, calls: list, rounds: int, modules: dict) -> None:
+    """Print the CPU of each part of ``newton`` (:data:`_PARTS`) per module: medians of ``rounds``, summed.
 
-    Each part timed by ``time.thread_time`` around its call: the line search's includes its
-    cost and rows, and a part called inside another counts in both (the Gauss–Newton blocks
-    in their factorization, the rows in the start). The wrappers add ~2 µs a call.
+    ``modules``: label → a version of ``hand_newton``, run interleaved as in :func:`_ab`. Each
+    part timed by ``time.thread_time`` around its call: the line search's includes its cost
+    and rows, and a part called inside another counts in both (the Gauss–Newton blocks in
+    their factorization, the rows in the start). The wrappers add ~2 µs a call.
     """
     import time
 
     spent: dict = {}
-    originals = {}
-    for name in _PARTS:
-        owner = module._Problem if hasattr(module._Problem, name) else module
-        originals[name] = owner, getattr(owner, name)
+    originals = []
+    for module in modules.values():
+        for name in _PARTS:
+            owner = module._Problem if hasattr(module._Problem, name) else module
+            originals.append((owner, name, getattr(owner, name)))
 
     def timed(name, fn):
         def wrapper(*args, **kwargs):
@@ -416,27 +419,35 @@ def _split(arm, calls: list, rounds: int, module) -> None:
 
         return wrapper
 
-    module.newton(arm, *calls[0][2][1:], **calls[0][3])
+    for module in modules.values():
+        module.newton(arm, *calls[0][2][1:], **calls[0][3])
     rows: dict = {}
+    labels = list(modules)
     try:
-        for name, (owner, fn) in originals.items():
+        for owner, name, fn in originals:
             setattr(owner, name, timed(name, fn))
-        for _ in range(rounds):
+        for r in range(rounds):
             for i, (_, _, a, k) in enumerate(calls):
-                spent.clear()
-                start = time.thread_time()
-                module.newton(arm, *a[1:], **k)
-                rows.setdefault(i, []).append(dict(spent, total=time.thread_time() - start))
+                for label in labels if (r + i) % 2 == 0 else labels[::-1]:
+                    spent.clear()
+                    start = time.thread_time()
+                    modules[label].newton(arm, *a[1:], **k)
+                    rows.setdefault((label, i), []).append(dict(spent, total=time.thread_time() - start))
     finally:
-        for name, (owner, fn) in originals.items():
+        for owner, name, fn in originals:
             setattr(owner, name, fn)
-    labels = [*_PARTS, "total"]
-    sums = dict.fromkeys(labels, 0.0)
-    for i in rows:
-        for label in labels:
-            sums[label] += float(np.median([r.get(label, 0.0) for r in rows[i]]))
-    for label in labels:
-        print(f"  {_PARTS.get(label, label)}: {1e3 * sums[label]:.1f} ms ({sums[label] / sums['total']:.1%})")
+    parts = [*_PARTS, "total"]
+    sums = {(label, part): 0.0 for label in labels for part in parts}
+    for label, i in rows:
+        for part in parts:
+            sums[label, part] += float(np.median([r.get(part, 0.0) for r in rows[label, i]]))
+    print("  part: " + " | ".join(f"{label} [ms] (share)" for label in labels))
+    for part in parts:
+        cells = [
+            f"{1e3 * sums[label, part]:.1f} ({sums[label, part] / sums[label, 'total']:.1%})"
+            for label in labels
+        ]
+        print(f"  {_PARTS.get(part, part)}: " + " | ".join(cells))
 
 
 def main() -> None:
@@ -453,8 +464,10 @@ def main() -> None:
     arm = pl.robots.armar7()
     if args.ab or args.split:
         calls = [c for c in _captured_calls(args.seeds) if not args.only or args.only == f"{c[0]} {c[1]}"]
-        if args.split:  # of the other module where one is given
-            _split(arm, calls, args.rounds, _load(args.ab) if args.ab else hn)
+        if args.split:  # and of the other module where one is given
+            _split(
+                arm, calls, args.rounds, {"other": _load(args.ab), "this": hn} if args.ab else {"this": hn}
+            )
         else:
             _ab(arm, calls, _load(args.ab), args.rounds)
         return
