@@ -1620,6 +1620,7 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
         J = J.reshape(len(C), n, 3).transpose(0, 2, 1)
         moved = np.einsum("kij,kj->ki", J, spline.control_points(d_c.reshape(P, n), np.zeros(n), np.zeros(n)))
     alpha = 1.0
+    ordered = _ordered(s)  # at given times every trial point's (its times are s)
     while alpha > 1e-8:
         s_try = s.copy()
         s_try[free_idx] += alpha * d_s
@@ -1632,7 +1633,7 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
         if working is not None:
             pb.bounds.active = list(working)  # type: ignore[union-attr]  # working is None without bounds
         first, since = np.inf, 0  # the rows' residual at the trial point (or where bounds last joined)
-        for _ in range(_PROJECTIONS if _ordered(s_try) else 0):
+        for _ in range(_PROJECTIONS if (_ordered(s_try) if free_idx.size else ordered) else 0):
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
             g_try, state = pb.stacked_values(C_try, s_try)  # the Jacobian below, where a correction follows
             carried = g_try.size - m - (0 if working is None else len(working))  # rows of bounds held here
