@@ -955,7 +955,7 @@ class _Problem:
             index, weights=np.concatenate(values)[used], minlength=self.size * sp.P * n
         ).reshape(self.size, sp.P * n)
         if held:
-            assert self.bounds is not None  # nothing held without bounds
+            assert self.bounds is not None and len(self.bounds.active) == held  # the values' set
             A[self.size :] = self.bounds.jacobian_rows()
         return A
 
