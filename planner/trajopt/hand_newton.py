@@ -141,11 +141,17 @@ _PROJECTED = 1e-12
 #: after 5 more), one rose first (0.03 → 0.05, then 2e-16 after 4 more).
 _STALLED = 4
 _DIVERGED = 1e-9
+#: Rows for bounds joining a step QP's working set beyond those it starts with (:class:`_WorkingSet`;
+#: it grows where more join; the benchmark's 12 hand-position cases at w = 1e-4: at most 8 more).
+_ROOM = 64
 #: LAPACK's LU factorization and solve (:class:`_Kkt`), as ``scipy.linalg.lu_factor`` and
 #: ``lu_solve`` call them.
 _GETRF, _GETRS = get_lapack_funcs(("getrf", "getrs"), (np.zeros(1),))
 #: LAPACK's banded Cholesky solve, as ``scipy.linalg.cho_solve_banded`` calls it (:func:`_solve`).
 (_PBTRS,) = get_lapack_funcs(("pbtrs",), (np.zeros(1),))
+#: LAPACK's LU solve of a square system (the line search's corrections: the same values to the bit
+#: as ``numpy.linalg.solve`` on 3000 random systems of 3–60 rows, ~4 µs a call against ~7).
+(_GESV,) = get_lapack_funcs(("gesv",), (np.zeros(1),))
 
 
 def _solve(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -226,10 +232,10 @@ class Spline:
 
     def control_points(self, c: np.ndarray, q0: np.ndarray, q_end: np.ndarray | None) -> np.ndarray:
         """Return C (N + 3, n) from the variables c (P, n), the start q0 and a fixed end q_end."""
-        C = self.E @ c
-        C[:3] = q0
-        if not self.end_free:
-            C[self.layout.intervals :] = q_end
+        N, P = self.layout.intervals, self.P
+        C = np.empty((N + 3, c.shape[1]))
+        C[:3], C[3 : 3 + P] = q0, c  # the same values as E @ c with the fixed rows set
+        C[3 + P :] = c[-1] if self.end_free else q_end
         return C
 
     def variables(self, C: np.ndarray) -> np.ndarray:
@@ -559,12 +565,16 @@ class _Buffered:
         for i, o in enumerate(self.out):
             self.buffer.set_res(i, memoryview(o))
 
-    def __call__(self, *values) -> list[np.ndarray]:
-        """Return copies of the outputs at the inputs (arrays, read column-major)."""
+    def __call__(self, *values, copy: bool = True) -> list[np.ndarray]:
+        """Return copies of the outputs at the inputs (arrays, read column-major).
+
+        ``copy=False``: the buffers themselves, valid until the next call (the 49 interval
+        Hessians of ARMAR, 307 kB, are read once, at once).
+        """
         for a, value in zip(self.args, values, strict=True):
             a[:] = np.ravel(value, order="F")
         self.run()
-        return [o.copy() for o in self.out]
+        return [o.copy() for o in self.out] if copy else self.out
 
 
 @dataclass
@@ -622,10 +632,22 @@ class _Bounds:
         # rows()'s Jacobians, by (point, joint)
         self._jacobians: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._determined: dict[tuple[frozenset, int], bool] = {}  # determined()'s answers, by points
+        self._values: tuple[bytes, np.ndarray] = b"", np.zeros(0)  # values()' last C and its points
+        self._stacked: tuple[tuple, tuple] = (), ()  # stacked()'s last active set and its arrays
+        self._rows: tuple[tuple, np.ndarray] = (), np.zeros(0)  # jacobian_rows()' last active set and rows
 
     def values(self, C: np.ndarray) -> np.ndarray:
-        """Return the Bézier points (3N + 1, n) of control points C (N + 3, n) (linear in C)."""
-        return self.points @ C
+        """Return the Bézier points (3N + 1, n) of control points C (N + 3, n) (linear in C), read-only.
+
+        The last C's are kept: a step asks them at the same C up to five times (the line
+        search's projections and its accepted point, the next step's settling and QP).
+        """
+        key = C.tobytes()
+        if key != self._values[0]:
+            V = self.points @ C
+            V.flags.writeable = False
+            self._values = key, V
+        return self._values[1]
 
     def rows(self, spline: Spline, C: np.ndarray) -> list[_Rows]:
         """Return the active bounds' rows b_pj(C) − bound (one each), Jacobian from :data:`_BEZIER`.
@@ -651,9 +673,38 @@ class _Bounds:
             self._jacobians[p, j] = row, window
         return self._jacobians[p, j]
 
-    def residuals(self, V: np.ndarray) -> list[float]:
+    def stacked(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (points, joints, bound values) of the active bounds in their order (kept: the last set)."""
+        key = tuple(self.active)
+        if key != self._stacked[0]:
+            points, joints, sides = (np.array(column, dtype=int) for column in zip(*key, strict=True))
+            held = np.where(sides > 0, self.hi[points, joints], self.lo[points, joints])
+            self._stacked = key, (points, joints, held)
+        return self._stacked[1]
+
+    def jacobian_rows(self) -> np.ndarray:
+        """Return the active bounds' Jacobian (·, P n) in their order, kept for the last active set.
+
+        Each row the point's coefficients on its joint's columns (constant): the line search's
+        projections ask the same set again and again.
+        """
+        key = tuple(self.active)
+        if key != self._rows[0]:
+            points, joints, _ = self.stacked()
+            n = self.lo.shape[1]
+            block = np.zeros((len(key), self.P * n))
+            block[np.arange(len(key))[:, None], joints[:, None] + n * np.arange(self.P)] = (
+                self.coefficient_matrix[points]
+            )
+            self._rows = key, block
+        return self._rows[1]
+
+    def residuals(self, V: np.ndarray) -> np.ndarray:
         """Return b_pj − bound of every active bound, at the points V (3N + 1, n)."""
-        return [float(V[p, j] - (self.hi[p, j] if side > 0 else self.lo[p, j])) for p, j, side in self.active]
+        if not self.active:
+            return np.zeros(0)
+        points, joints, held = self.stacked()
+        return V[points, joints] - held
 
     def unheld(self) -> np.ndarray:
         """Return the mask (3N + 1, n) of the movable points the active set does not hold."""
@@ -781,6 +832,7 @@ class _Problem:
         self.eye = np.eye(n)
         self.functions = functions
         self._control_point_fk: _Buffered | None = None
+        self._evaluated: tuple[bytes, float, np.ndarray] = b"", 0.0, np.zeros(0)  # cost()'s last (C, f, Y)
         M = len(self.position_rows)
         if M:  # the hand rows' FK functions mapped over them: one call each
             self.point = _Buffered(functions["point"].map(M))
@@ -795,21 +847,30 @@ class _Problem:
         return self._control_point_fk
 
     def cost(self, C: np.ndarray) -> float:
-        """Return f(C), normalized."""
+        """Return f(C), normalized.
+
+        Kept with C's pieces for :meth:`gradient` at the same C (the line search's accepted
+        point is the next iterate: its cost and pieces are not computed again).
+        """
+        return self._evaluate(C)[0]
+
+    def _evaluate(self, C: np.ndarray) -> tuple[float, np.ndarray]:
+        """Return (f, the pieces Y (N, 4, n)) of C, and keep them (:meth:`cost`)."""
         Y = self.spline.pieces(C)
         hand = float(np.sum(self.cost_map(Y.reshape(len(Y), -1).T, self.h)[0]))
-        return hand + self.w * self.h * float(np.sum(Y[:, 3] ** 2))
+        f = hand + self.w * self.h * float(np.sum(Y[:, 3] ** 2))
+        self._evaluated = C.tobytes(), f, Y
+        return f, Y
 
     def gradient(self, C: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        """Return (f, ∇_C f (N + 3, n), the pieces Y (N, 4, n) of C)."""
+        """Return (f, ∇_C f (N + 3, n), the pieces Y (N, 4, n) of C); f, Y as :meth:`cost` kept them at C."""
         sp, n, h = self.spline, self.n, self.h
-        Y = sp.pieces(C)
+        key, f, Y = self._evaluated
+        if key != C.tobytes():
+            f, Y = self._evaluate(C)
         N = len(Y)
-        flat = Y.reshape(N, -1).T
-        hand = float(np.sum(self.cost_map(flat, h)[0]))
-        grad_y = self.jac_map(flat, h, np.zeros(0))[0].reshape(N, 4, n)
+        grad_y = self.jac_map(Y.reshape(N, -1).T, h, np.zeros(0))[0].reshape(N, 4, n)
         grad_y[:, 3] += 2 * self.w * h * Y[:, 3]
-        f = hand + self.w * h * float(np.sum(Y[:, 3] ** 2))
         grad_window = np.einsum("ab,kaj->kbj", sp.B, grad_y)
         grad = np.zeros_like(C)
         for a in range(4):
@@ -819,7 +880,8 @@ class _Problem:
     def hessian_blocks(self, Y: np.ndarray) -> np.ndarray:
         """Return the Hessian of f in C as interval blocks (N, 4, n, 4, n), from the pieces Y (N, 4, n)."""
         N, n = len(Y), self.n
-        hess_y = self.hess_map(Y.reshape(N, -1).T, self.h)[0].reshape(N, 4 * n, 4 * n)  # symmetric
+        out = self.hess_map(Y.reshape(N, -1).T, self.h, copy=False)[0]  # read at once: no copy
+        hess_y = out.reshape(N, 4 * n, 4 * n)  # symmetric
         return (self.B_n.T @ hess_y @ self.B_n + self.jerk_hessian).reshape(N, 4, n, 4, n)
 
     def gauss_newton_blocks(self, Y: np.ndarray) -> np.ndarray:
@@ -833,7 +895,8 @@ class _Problem:
         0.45 ms forming JᵀJ (4n × 4n) first and Bᵀ(·)B after).
         """
         N, n = len(Y), self.n
-        J = self.residual_map(Y.reshape(N, -1).T, self.h)[0].reshape(N, 4 * n, 6).transpose(0, 2, 1)
+        out = self.residual_map(Y.reshape(N, -1).T, self.h, copy=False)[0]  # read at once: no copy
+        J = out.reshape(N, 4 * n, 6).transpose(0, 2, 1)
         JB = J @ self.B_n  # (N, 6, 4n): the residuals' Jacobian in C[k : k + 4]
         return (self.h * (JB.transpose(0, 2, 1) @ JB) + self.jerk_hessian).reshape(N, 4, n, 4, n)
 
@@ -851,34 +914,50 @@ class _Problem:
         repeats a variable block, in the order :meth:`Spline.gather` adds them): 55 µs a call
         against 86 µs group by group (interleaved, seed 4 given, 6 hand rows and 5 active bounds).
         """
-        sp, n = self.spline, self.n
+        g, state = self.stacked_values(C, s)
+        return g, self.stacked_jacobian(state)
+
+    def stacked_values(self, C: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, tuple]:
+        """Return :meth:`stacked_rows`' g, and what :meth:`stacked_jacobian` takes for its Jacobian.
+
+        Apart: the line search's last projection at a trial point (converged, or abandoned)
+        uses the values alone (1 of its ~5 calls per trial point).
+        """
+        n = self.n
         active = [] if self.bounds is None else self.bounds.active
         ks, bs, _, Q = self._points(C, s)
         g = np.empty(self.size + len(active))
-        values = []  # the Jacobian's entries, in the scatter's order
+        J = None
         if self.position_rows:
             P_all, J_all = self.point_jacobian(Q[self.position_rows].T)
             g[self._position_index] = (P_all.reshape(-1, 3) - self._position_values).ravel()
             J = J_all.reshape(-1, n, 3).transpose(0, 2, 1)  # (M, 3, n)
-            values.append((J[:, :, None, :] * bs[self.position_rows][:, None, :, None]).ravel())
         if self._joint_rows:
             g[self._joint_index] = (Q[self._joint_rows] - self._joint_values).ravel()
-            values.append(np.repeat(bs[self._joint_rows][:, None, :], n, axis=1).ravel())
-        index, used = self._scatter(ks)
-        A = np.zeros((g.size, sp.P * n))
-        A[: self.size] = np.bincount(
-            index, weights=np.concatenate(values)[used], minlength=self.size * sp.P * n
-        ).reshape(self.size, sp.P * n)
         if active:
             bounds = self.bounds
             assert bounds is not None  # active is empty without bounds
             g[self.size :] = bounds.residuals(bounds.values(C))
-            points, joints, _ = np.array(
-                active
-            ).T  # each row: the point's coefficients on its joint's columns
-            rows = self.size + np.arange(len(active))[:, None]
-            A[rows, joints[:, None] + n * np.arange(sp.P)] = bounds.coefficient_matrix[points]
-        return g, A
+        return g, (ks, bs, J, len(active))
+
+    def stacked_jacobian(self, state: tuple) -> np.ndarray:
+        """Return :meth:`stacked_rows`' Jacobian from :meth:`stacked_values`' ``state``."""
+        ks, bs, J, held = state
+        sp, n = self.spline, self.n
+        values = []  # the Jacobian's entries, in the scatter's order
+        if J is not None:
+            values.append((J[:, :, None, :] * bs[self.position_rows][:, None, :, None]).ravel())
+        if self._joint_rows:
+            values.append(np.repeat(bs[self._joint_rows][:, None, :], n, axis=1).ravel())
+        index, used = self._scatter(ks)
+        A = np.empty((self.size + held, sp.P * n))
+        A[: self.size] = np.bincount(
+            index, weights=np.concatenate(values)[used], minlength=self.size * sp.P * n
+        ).reshape(self.size, sp.P * n)
+        if held:
+            assert self.bounds is not None and len(self.bounds.active) == held  # the values' set
+            A[self.size :] = self.bounds.jacobian_rows()
+        return A
 
     def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return (flat indices into the rows' Jacobian (m, P n), mask of the entries on variables) at ks.
@@ -928,13 +1007,14 @@ class _Problem:
         windows = C[window_rows]
         return k_all, b_all, windows, (b_all[:, None, :] @ windows)[:, 0]
 
-    def _row_groups(self, C: np.ndarray, s: np.ndarray, lam=None) -> list[tuple]:
+    def _row_groups(self, C: np.ndarray, s: np.ndarray, lam=None) -> tuple[list[tuple], tuple]:
         """Return per row group (k, b, window, g, D, H): its values and derivatives in q at C, s.
 
         k the interval, b (4,) the basis of its derivative order at its time, window C[k : k + 4],
         g the row's value, D (rows, n) ∂g/∂q; with ``lam`` (m,), H (n, n) the curvature of the
         hand position weighted by its multipliers (position rows; else None). The hand
-        positions of every position row in one call of the mapped FK functions.
+        positions of every position row in one call of the mapped FK functions. Also
+        :meth:`stacked_jacobian`'s state for the rows' Jacobian (no bounds).
         """
         n = self.n
         ks, bs, windows, Q = self._points(C, s)
@@ -958,7 +1038,8 @@ class _Problem:
             else:
                 g, D = Q[r] - value, self.eye
             out.append((int(ks[r]), bs[r], windows[r], g, D, Hp))
-        return out
+        J = J_all.reshape(-1, n, 3).transpose(0, 2, 1) if self.position_rows else None  # (M, 3, n)
+        return out, (ks, bs, J, 0)
 
     def evaluate_rows(self, C, s, *, jacobian: bool = False, lam=None, blocks=None, free=None):
         """Return the rows' values at control points C and times s, with their derivatives on request.
@@ -975,14 +1056,18 @@ class _Problem:
         m_s = len(free_index)
         H_cs, H_ss = np.zeros((sp.P * n, m_s)), np.zeros((m_s, m_s))
         values = []
+        groups, state = self._row_groups(C, s, lam)
+        # every group's Jacobian in c from one scatter (the same values as Spline.gather's, group
+        # by group: tests/test_trajopt_hand_newton_rows.py), each group's rows a view of it
+        A_all = self.stacked_jacobian(state) if jacobian or lam is not None else None
         for r, ((_, _, i), order, (k, b, window, g, D, Hp)) in enumerate(
-            zip(self.rows, self.orders, self._row_groups(C, s, lam), strict=True)
+            zip(self.rows, self.orders, groups, strict=True)
         ):
             values.append(g)
-            if not jacobian and lam is None:
+            if A_all is None:
                 continue
             jac_window = D[:, None, :] * b[None, :, None]
-            A = sp.gather(jac_window, k)
+            A = A_all[self.offsets[r] : self.offsets[r + 1]]
             ds = np.zeros(g.size)
             j = free_index.get(i) if i is not None else None
             if j is not None:
@@ -1525,7 +1610,7 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
     working = None if pb.bounds is None else list(pb.bounds.active)
     held = 0 if working is None else len(working)
     # the working bounds' residuals r_b at C (within _ON of 0) and their term in the Lagrangian
-    r_b = np.zeros(0) if pb.bounds is None else np.array(pb.bounds.residuals(pb.bounds.values(C)))
+    r_b = np.zeros(0) if pb.bounds is None else pb.bounds.residuals(pb.bounds.values(C))
     lam_b = lam[m : m + held]
     merit_0 = f + float(lam_b @ r_b)
     slope -= float(lam_b @ r_b)  # along αd the bounds' rows go to (1 − α) r_b
@@ -1535,6 +1620,7 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
         J = J.reshape(len(C), n, 3).transpose(0, 2, 1)
         moved = np.einsum("kij,kj->ki", J, spline.control_points(d_c.reshape(P, n), np.zeros(n), np.zeros(n)))
     alpha = 1.0
+    ordered = _ordered(s)  # at given times every trial point's (its times are s)
     while alpha > 1e-8:
         s_try = s.copy()
         s_try[free_idx] += alpha * d_s
@@ -1547,9 +1633,9 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
         if working is not None:
             pb.bounds.active = list(working)  # type: ignore[union-attr]  # working is None without bounds
         first, since = np.inf, 0  # the rows' residual at the trial point (or where bounds last joined)
-        for _ in range(_PROJECTIONS if _ordered(s_try) else 0):
+        for _ in range(_PROJECTIONS if (_ordered(s_try) if free_idx.size else ordered) else 0):
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
-            g_try, A_try = pb.stacked_rows(C_try, s_try)
+            g_try, state = pb.stacked_values(C_try, s_try)  # the Jacobian below, where a correction follows
             carried = g_try.size - m - (0 if working is None else len(working))  # rows of bounds held here
             off = float(
                 np.max(np.abs(np.concatenate([g_try[:m], g_try[g_try.size - carried :]])), initial=0.0)
@@ -1559,7 +1645,8 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
             first, since = min(first, off), since + 1
             if off <= _PROJECTED:
                 if working is not None and pb.bounds.activate_beyond(C_try):  # type: ignore[union-attr]
-                    g_try, A_try = pb.stacked_rows(C_try, s_try)
+                    g_try, state = pb.stacked_values(C_try, s_try)
+                    A_try = pb.stacked_jacobian(state)
                     new = g_try.size - X.shape[1]  # the bounds just added: one row each, last
                     added = A_try[g_try.size - new :]
                     X = np.hstack([X, _solve(kkt.factor, added.T)])
@@ -1573,10 +1660,11 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
             target = np.concatenate(
                 [g_try[:m], g_try[m : m + held] - (1.0 - alpha) * r_b, g_try[g_try.size - carried :]]
             )
-            try:
-                c_try = c_try - (X @ np.linalg.solve(A_try @ X, target)).reshape(P, n)
-            except np.linalg.LinAlgError:  # dependent rows at the trial point: a shorter step
+            A_try = pb.stacked_jacobian(state)
+            _, _, correction, info = _GESV(A_try @ X, target)
+            if info != 0:  # dependent rows at the trial point: a shorter step
                 break
+            c_try = c_try - (X @ correction).reshape(P, n)
         alpha /= 2.0
     if working is not None:
         pb.bounds.active = working  # type: ignore[union-attr]  # working is None without bounds
@@ -1605,12 +1693,12 @@ class _Kkt:
             solved = both[:, : A.shape[0]], both[:, A.shape[0] :]
         self.X, self.Xs = solved
         K = _schur(A, A_s, H_cs, H_ss, *solved) if schur is None else schur
-        self.scale = 1.0 / np.sqrt(np.maximum(np.max(np.abs(K), axis=1, initial=0.0), 1e-300))
+        self.scale = 1.0 / np.sqrt(np.maximum(np.abs(K).max(axis=1, initial=0.0), 1e-300))
         lu, piv, _ = _GETRF(self.scale[:, None] * K * self.scale)  # info > 0: an exact zero pivot, below
         self.lu = lu, piv
-        pivots = np.abs(np.diag(lu))
-        tiny = np.min(pivots, initial=1.0) <= 1e-14 * np.max(pivots, initial=1.0)
-        if not np.all(np.isfinite(lu)) or tiny:
+        pivots = np.abs(lu.diagonal())
+        tiny = pivots.min(initial=1.0) <= 1e-14 * pivots.max(initial=1.0)
+        if tiny or not np.isfinite(lu).all():
             raise LinAlgError("the rows are linearly dependent")
 
     def step(self, r_c, r_s, r_g, *, y=None):
@@ -1654,9 +1742,11 @@ class _WorkingSet:
         self.factor, self.bounds, self.n = factor, bounds, n
         self.A_s, (self.H_cs, self.H_ss) = A_s, H_time
         self.m_s, self.m_via = A_s.shape[1], A_via.shape[0]
-        size, width = self.m_via + bounds.lo.size, A_via.shape[1]  # at most every bound held
-        self.A, self.XT = np.empty((size, width)), np.empty((size, width))
         held = [(p, j) for p, j, _ in bounds.active]
+        # room for _ROOM more bounds, grown by add() where more join (room for every bound, 2.8 MB
+        # each for ARMAR at 50 knots, was allocated anew at every step)
+        size, width = min(self.m_via + len(held) + _ROOM, self.m_via + bounds.lo.size), A_via.shape[1]
+        self.A, self.XT = np.empty((size, width)), np.empty((size, width))
         columns = [A_via.T, self.H_cs, *(bounds.jacobian(p, j, n)[0][0] for p, j in held)]
         solved = _solve(factor, np.column_stack(columns))
         self.Xs = solved[:, self.m_via : self.m_via + self.m_s]
@@ -1682,6 +1772,8 @@ class _WorkingSet:
         self.bounds.active.append(bound)
         self.unheld[p, j] = False
         m, x = self.m, self.solved(p, j)
+        if m == len(self.A):  # full: twice the room
+            self.A, self.XT = (np.vstack([M, np.empty_like(M)]) for M in (self.A, self.XT))
         self.A[m], self.XT[m] = self.bounds.jacobian(p, j, self.n)[0][0], x
         self.m = m + 1
         column = -(self.A[: m + 1] @ x)
