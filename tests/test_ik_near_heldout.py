@@ -8,8 +8,13 @@ check: FK to 1e-12 within the limits). ``nearest`` must be in the limits, reprod
 1e-12 and be no farther from q_ref than that truth (+1e-9 rad).
 """
 
+import math
+
 import numpy as np
+from conftest import derandomized
+from hypothesis import given
 from test_ik_near_rounded import pose_error, rounded  # noqa: F401 (the fixture)
+from test_ik_near_singular_pairs import both_pairs
 
 import planner as pl
 from planner.ik import analytic
@@ -85,3 +90,23 @@ def test_descent_stop_on_the_rtb_iiwa_at_the_shoulder_pair(iiwa14):
     q_ref = np.array([0.24908678115874905, 0.05641440631922314, -2.9668, -1.2799027284433604,
                       -0.816921809887203, 0.22877340740058155, 2.3849237762102047])  # fmt: skip
     check(iiwa14, ik, q, q_ref)
+
+
+@derandomized(8)
+@given(case=both_pairs())
+def test_descend_band_keeps_a_solution_no_farther(rounded, case):  # noqa: F811
+    """Polisher.descend_band from q (a solution) at both pairs: FK to its tol, in the limits, no farther.
+
+    The arm's own Pinocchio FK decides (not the compiled chain the step uses), against q itself.
+    """
+    digits, u, small, bend, edge, u_ref = case
+    arm, ik = rounded(digits, 0.0, 0)
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    q = np.where(edge < 0, lo, np.where(edge > 0, hi, lo + u * (hi - lo)))
+    q[1], q[3], q[5] = small[0], math.copysign(min(abs(bend), hi[3]), bend), small[1]
+    q_ref = lo + u_ref * (hi - lo)
+    T = arm.fk(q)
+    p = ik._polisher.descend_band(T, q, q_ref, tol=5e-13)
+    assert np.all(p >= lo) and np.all(p <= hi)
+    assert pose_error(arm, p, T) <= max(5e-13, pose_error(arm, q, T))
+    assert np.linalg.norm(p - q_ref) <= np.linalg.norm(q - q_ref)
