@@ -21,17 +21,19 @@ scan meets it (always at q4 = 0: ψ exists there only on the continuum) the inte
 approximate.
 """
 
+import math
 import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import derandomized, robot_urdf
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 import planner as pl
 from planner.ik.panda import PandaIK
+from planner.ik.panda import closed_form as cf
 
 _FK_TOL = 1e-9
 _EVALUATIONS = 4000  # compiled, per intervals call: at most 1,725 on the seeded family (25,266 before)
@@ -128,3 +130,94 @@ def test_the_reference_at_the_elbow_continuum_is_bounded_and_agrees(arms):
         assert compiled.approximate and "continuum" in compiled.source
         a, b = np.array(compiled), np.array(ivs)
         assert a.shape == b.shape and np.abs(a - b).max() <= 1e-9, (compiled, ivs)
+
+
+def _dense_planes_min(ik, R7, P7, t: float, b: int, q_ref) -> float:
+    """Return min D over 20,001 arm planes ψ of branch b's flip at q7 = t, each row split as nearest does.
+
+    The truth of ``PandaIK._free_nearest``: a row whose |sin q2| < SINGULAR_SPLIT has q1 + q3
+    split nearest to q_ref (:func:`split_shoulder`, one row at a time), a row outside the limits
+    (beyond LIMIT_TOL) does not count, the rest are clipped.
+    """
+    p = ik.params
+    rows = cf.free_plane_rows(p, R7, P7, t, b // 4, np.linspace(-np.pi, np.pi, 20001))[:, b % 2]
+    for i in np.flatnonzero(np.abs(np.sin(rows[:, 1])) < cf.SINGULAR_SPLIT):
+        sp = cf.split_shoulder(p, rows[i, 0] + rows[i, 2], q_ref)
+        if sp is not None:
+            rows[i, 0], rows[i, 2] = sp
+    inside = (cf.joint_margins(p, rows) + cf.LIMIT_TOL >= 0).all(axis=1)
+    d = ((np.clip(rows, ik.lower, ik.upper) - q_ref) ** 2).sum(axis=1)
+    return float(d[inside].min()) if inside.any() else np.inf
+
+
+@derandomized(15)
+@given(
+    name=st.sampled_from(["exact", "pybullet"]),
+    u=st.lists(st.floats(0.05, 0.95), min_size=7, max_size=7),
+    q2=st.just(0.0) | st.builds(lambda s, e: s * 10.0**e, st.sampled_from([-1.0, 1.0]), st.floats(-12, -7)),
+    noise=st.lists(st.floats(-0.05, 0.05), min_size=7, max_size=7),
+)
+def test_free_plane_nearest_at_both_continua_is_the_dense_planes_nearest(arms, name, u, q2, noise):
+    """q2 within 1e-7 of 0 and q4 = 0: the NumPy search's free-plane rows at q's own q7.
+
+    At both continua the rows of the nearest arm planes have a singular shoulder; their q1 + q3
+    must be split nearest to q_ref before D is compared (as ``q7_search.c``'s ``free_dist``
+    does): the NumPy search split a copy of the rows (the split was lost). Every row found is
+    checked against the dense ψ scan (its D no larger, to 1e-9) and Pinocchio's forward kinematics.
+    """
+    ik = arms[name].reference()
+    q = ik.lower + np.array(u) * (ik.upper - ik.lower)
+    q[1], q[3] = q2, 0.0
+    T = ik.arm.fk(q)
+    q_ref = np.clip(q + np.array(noise), ik.lower, ik.upper)
+    R7, P7 = cf.flange(ik.params, T)
+    t = np.array([q[6]])
+    checked = 0
+    for b in range(8):
+        g = cf.elbow_g(ik.params, R7, P7, t, b // 4)[1]
+        if not np.hypot(g[0, 0], g[0, 1]) < cf.ELBOW_CONTINUUM:
+            continue
+        rows, ok = ik._free_nearest(T, R7, P7, t, b, q_ref, np.ones(7))
+        truth = _dense_planes_min(ik, R7, P7, float(t[0]), b, q_ref)
+        if ok[0]:
+            d = float(np.sum((rows[0] - q_ref) ** 2))
+            assert d <= truth + 1e-9, (b, d, truth, q.tolist(), q_ref.tolist())
+            assert _is_answer(ik, rows[0], T), (b, q.tolist())
+            checked += 1
+    assume(checked)
+
+
+@derandomized(60)
+@given(
+    totals=st.lists(st.floats(-12.0, 12.0), min_size=1, max_size=20),
+    ref=st.lists(st.floats(-3.0, 3.0), min_size=7, max_size=7),
+    w=st.tuples(st.floats(0.0, 4.0), st.floats(0.0, 4.0)),
+)
+def test_split_shoulders_is_the_nearest_split_of_each_total(arms, totals, ref, w):
+    """split_shoulders (many totals at once) against a dense scan of the splits and split_shoulder.
+
+    Truth: for q1 + q3 ≡ total (mod 2π) within both limits, the least w1 (q1 − r1)² + w3 (q3 − r3)²
+    over 2,001 q1 on each line's segment; the result is within the limits, keeps the total, is
+    no farther (to 1e-12), and equals the one-total split_shoulder.
+    """
+    p = arms["exact"].params
+    weights = np.array([w[0], 1.0, w[1], 1.0, 1.0, 1.0, 1.0])
+    q_ref = np.array(ref)
+    q1, q3, fits = cf.split_shoulders(p, np.array(totals), q_ref, weights)
+    w1, w3 = (w[0], w[1]) if w[0] + w[1] > 0 else (1.0, 1.0)
+    for total, a1, a3, fit in zip(totals, q1, q3, fits, strict=True):
+        one = cf.split_shoulder(p, total, q_ref, weights)
+        assert fit == (one is not None)
+        best = np.inf
+        for k in range(-3, 4):
+            t = total + 2.0 * np.pi * k
+            lo, hi = max(p.lower[0], t - p.upper[2]), min(p.upper[0], t - p.lower[2])
+            if lo <= hi:
+                x = np.linspace(lo, hi, 2001)
+                best = min(best, float(np.min(w1 * (x - ref[0]) ** 2 + w3 * (t - x - ref[2]) ** 2)))
+        assert fit == np.isfinite(best)
+        if fit:
+            assert (a1, a3) == one
+            assert p.lower[0] <= a1 <= p.upper[0] and p.lower[2] <= a3 <= p.upper[2]
+            assert abs(math.remainder(a1 + a3 - total, 2.0 * np.pi)) <= 1e-12
+            assert w1 * (a1 - ref[0]) ** 2 + w3 * (a3 - ref[2]) ** 2 <= best + 1e-12

@@ -72,6 +72,7 @@ __all__ = [
     "flange",
     "branches",
     "split_shoulder",
+    "split_shoulders",
     "shoulder_sum",
     "SINGULAR_SPLIT",
     "CONTINUUM",
@@ -273,9 +274,11 @@ def _plane_rows(p: PandaParams, elbow: tuple, frame: tuple, m: np.ndarray) -> np
     out[..., 4] = q5[..., None]
     out[..., 5] = q6[..., None]
     out[..., 6] = np.broadcast_to(q7, q5.shape)[..., None]
-    for idx in zip(*np.nonzero(sin2 < CONTINUUM), strict=True):  # on the shoulder's continuum
-        for i_s in range(2):
-            out[idx + (i_s, [0, 2])] = centre_split(p, out[idx + (i_s, 0)] + out[idx + (i_s, 2)])
+    on = sin2 < CONTINUUM  # on the shoulder's continuum: both flips split at the centre
+    if on.any():
+        rows = out[on]  # (k, 2s, 7)
+        rows[..., 0], rows[..., 2] = centre_split(p, rows[..., 0] + rows[..., 2])
+        out[on] = rows
     return out
 
 
@@ -320,11 +323,18 @@ def elbow_g(p: PandaParams, R7, P7, t: np.ndarray, ie: int) -> tuple[np.ndarray,
     return live, g
 
 
-def free_plane_rows(p: PandaParams, R7, P7, t: float, ie: int, psi: np.ndarray) -> np.ndarray:
-    """Return the rows (k, 2s, 7), wrapped, of elbow ie at q7 = t for the arm planes ψ (k,)."""
-    _, _, elbow, frame, e1, e2 = _elbow(p, R7, P7, np.array([t]), ie)
-    m = np.cos(psi)[:, None] * e1 + np.sin(psi)[:, None] * e2
-    return wrapped(p, _plane_rows(p, tuple(v[0] for v in elbow), tuple(v[0] for v in frame), m))
+def free_plane_rows(p: PandaParams, R7, P7, t, ie: int, psi: np.ndarray) -> np.ndarray:
+    """Return the rows, wrapped, of elbow ie at q7 = t for the arm planes ψ.
+
+    t a float and ψ (k,): rows (k, 2s, 7); t (n,) and ψ (n, k) (k planes at each q7, searched
+    together): rows (n, k, 2s, 7).
+    """
+    tt = np.asarray(t, dtype=float)
+    _, _, elbow, frame, e1, e2 = _elbow(p, R7, P7, tt.reshape(-1), ie)
+    ps = np.asarray(psi, dtype=float).reshape(tt.size, -1)
+    m = np.cos(ps)[..., None] * e1[:, None, :] + np.sin(ps)[..., None] * e2[:, None, :]
+    rows = wrapped(p, _plane_rows(p, tuple(v[:, None] for v in elbow), tuple(v[:, None] for v in frame), m))
+    return rows if tt.ndim else rows[0]
 
 
 def _free_planes(p: PandaParams, elbow, frame, e1, e2) -> np.ndarray:
@@ -395,23 +405,23 @@ def _rz_chain(q: np.ndarray) -> np.ndarray:
     return rx90 @ rz(q[3]) @ ry(q[4]) @ rz(q[5])
 
 
-def centre_split(p: PandaParams, total: float) -> tuple[float, float]:
+def centre_split(p: PandaParams, total) -> tuple[np.ndarray, np.ndarray]:
     """Split q1 + q3 ≡ ``total`` (mod 2π) at the centre of the widest range of q1 that keeps both in limits.
 
-    On the shoulder's continuum (sin q2 < CONTINUUM: z3 = z1, R03 = Rz(q1 + q3) to 1e-10)
-    every split reproduces the pose to ≤ sin q2 · |Δ(q1 − q3)| · reach, and this one is
-    within the limits whenever any split is. For q1 + q3 = t + 2πk the q1 that keep both
-    in limits are [max(lo1, t − hi3), min(hi1, t − lo3)]; of the k ∈ −2…2 the widest
-    (or, when none is feasible, the least negative) is taken, q1 its midpoint.
+    ``total`` [rad], any shape (elementwise); returns (q1, q3) of that shape. On the shoulder's
+    continuum (sin q2 < CONTINUUM: z3 = z1, R03 = Rz(q1 + q3) to 1e-10) every split reproduces
+    the pose to ≤ sin q2 · |Δ(q1 − q3)| · reach, and this one is within the limits whenever any
+    split is. For q1 + q3 = t + 2πk the q1 that keep both in limits are [max(lo1, t − hi3),
+    min(hi1, t − lo3)]; of the k ∈ −2…2 the widest (the first of equal widths, or, when none
+    is feasible, the least negative) is taken, q1 its midpoint (``centre_split`` of
+    ``q7_search.c``, one total at a time).
     """
     lo1, hi1, lo3, hi3 = p.lower[0], p.upper[0], p.lower[2], p.upper[2]
-    segments = []
-    for k in range(-2, 3):
-        t = total + _TWO_PI * k
-        a, b = max(lo1, t - hi3), min(hi1, t - lo3)
-        segments.append((b - a, 0.5 * (a + b), t))
-    _, q1, t = max(segments, key=lambda seg: seg[0])
-    return q1, t - q1
+    t = np.asarray(total, dtype=float)[..., None] + _TWO_PI * np.arange(-2, 3)  # (…, 5)
+    a, b = np.maximum(lo1, t - hi3), np.minimum(hi1, t - lo3)
+    k = np.argmax(b - a, axis=-1)[..., None]  # the first widest
+    q1 = np.take_along_axis(0.5 * (a + b), k, axis=-1)[..., 0]
+    return q1, np.take_along_axis(t, k, axis=-1)[..., 0] - q1
 
 
 def split_shoulder(
@@ -425,6 +435,8 @@ def split_shoulder(
 
     On the line q1 + q3 = t = total + 2πk the nearest point to (r1, r3) is
     q1 = (w1 r1 + w3 (t − r3)) / (w1 + w3), clipped to the segment the two ranges leave.
+    In Python floats (it runs on every call of ``nearest`` next to the shoulder's continuum);
+    :func:`split_shoulders` is the same for many totals at once.
     """
     r1, r3 = (0.0, 0.0) if ref is None else (float(ref[0]), float(ref[2]))
     w1, w3 = (1.0, 1.0) if weights is None else (float(weights[0]), float(weights[2]))
@@ -442,3 +454,29 @@ def split_shoulder(
         if best is None or d < best[0]:
             best = (d, q1, t - q1)
     return None if best is None else (best[1], best[2])
+
+
+def split_shoulders(
+    p: PandaParams, total: np.ndarray, ref: np.ndarray | None, weights: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return (q1, q3, fits) (n,): each of the totals (n,) [rad] split as :func:`split_shoulder` does.
+
+    Vectorized (the free-plane search of the NumPy ``nearest`` splits thousands of rows at
+    once). On the line q1 + q3 = t = total + 2πk (k = −3 … 3) the nearest point to (r1, r3)
+    is q1 = (w1 r1 + w3 (t − r3)) / (w1 + w3), clipped to the segment [max(lo1, t − hi3),
+    min(hi1, t − lo3)] the two ranges leave; the nearest of the k whose segment is not empty
+    (the first of equal distances) is taken. ``fits`` is False where no segment is (q1, q3
+    then meaningless).
+    """
+    r1, r3 = (0.0, 0.0) if ref is None else (float(ref[0]), float(ref[2]))
+    w1, w3 = (1.0, 1.0) if weights is None else (float(weights[0]), float(weights[2]))
+    if not w1 + w3 > 0.0:
+        w1 = w3 = 1.0
+    lo1, hi1, lo3, hi3 = p.lower[0], p.upper[0], p.lower[2], p.upper[2]
+    t = np.asarray(total, dtype=float)[:, None] + _TWO_PI * np.arange(-3, 4)  # (n, 7)
+    a, b = np.maximum(lo1, t - hi3), np.minimum(hi1, t - lo3)  # q1 range that keeps q3 = t − q1 in range
+    q1 = np.minimum(np.maximum((w1 * r1 + w3 * (t - r3)) / (w1 + w3), a), b)
+    d = np.where(a <= b, w1 * (q1 - r1) ** 2 + w3 * (t - q1 - r3) ** 2, np.inf)
+    k = np.argmin(d, axis=1)[:, None]
+    q1 = np.take_along_axis(q1, k, axis=1)[:, 0]
+    return q1, np.take_along_axis(t, k, axis=1)[:, 0] - q1, (a <= b).any(axis=1)

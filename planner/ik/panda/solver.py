@@ -41,6 +41,7 @@ from planner.ik.panda.closed_form import (
     joint_margins,
     shoulder_sum,
     split_shoulder,
+    split_shoulders,
 )
 from planner.ik.panda.continuum import ContinuumRefiner
 from planner.ik.panda.intervals import N_GRID, Scan, evaluate, merge_intervals, scan
@@ -474,9 +475,10 @@ class PandaIK:
                 cands.append((float(np.sum(wts * (row - q_ref) ** 2)), float(sc.theta[k]), b, row))
             if self.params.elbow_singular:  # an elbow on its continuum: its arm plane nearest to q_ref
                 live, g = elbow_g(self.params, R7, P7, sc.theta[fin], b // 4)
-                for k in fin[np.hypot(g[:, 0], g[:, 1]) < ELBOW_CONTINUUM]:
-                    row = self._free_nearest(T, R7, P7, float(sc.theta[k]), b, q_ref, wts)
-                    if row is not None:
+                on = fin[np.hypot(g[:, 0], g[:, 1]) < ELBOW_CONTINUUM]
+                if on.size:
+                    rows, ok = self._free_nearest(T, R7, P7, sc.theta[on], b, q_ref, wts)
+                    for k, row in zip(on[ok], rows[ok], strict=True):
                         cands.append((float(np.sum(wts * (row - q_ref) ** 2)), float(sc.theta[k]), b, row))
         # local minima of D along each branch inside an interval, searched over their two
         # cells; a run's first (last) grid point that is not one, over the partial cell back to
@@ -516,40 +518,46 @@ class PandaIK:
         q = self._split(np.clip(np.array(row, dtype=float)[None], self.lower, self.upper), q_ref, T, wts)
         return q[0], b, t, False
 
-    def _free_nearest(self, T, R7, P7, t: float, b: int, q_ref, wts) -> np.ndarray | None:
-        """Return the row of branch b's flip at q7 = t on the elbow's continuum nearest to q_ref.
+    def _free_nearest(self, T, R7, P7, t: np.ndarray, b: int, q_ref, wts) -> tuple[np.ndarray, np.ndarray]:
+        """Return (rows (n, 7), ok (n,)): branch b's flip at each q7 = t (n,) on the elbow's continuum.
 
-        Of the arm planes ψ (all hold there, :func:`.closed_form.free_plane_rows`) the one
-        whose clipped row is within the limits and minimizes D: ``_FREE_GRID`` planes, then
-        golden sections on the best one's two cells; None when none is within the limits
-        or the row fails the answer check.
+        At each q7, of the arm planes ψ (all hold there, :func:`.closed_form.free_plane_rows`)
+        the one whose clipped row is within the limits and minimizes D: ``_FREE_GRID`` planes,
+        then golden sections on the best one's two cells (every q7 searched together, each on
+        its own); ``ok`` is False where no plane is within the limits or the row fails the
+        answer check.
         """
         n = _FREE_GRID
         step = 2.0 * math.pi / n
 
-        def dist(psi: np.ndarray):
-            rows = free_plane_rows(self.params, R7, P7, t, b // 4, psi)[:, b % 2]
-            for r in rows[np.abs(np.sin(rows[:, 1])) < SINGULAR_SPLIT]:  # a singular shoulder too
-                sp = split_shoulder(self.params, r[0] + r[2], q_ref, wts)
-                r[[0, 2]] = r[[0, 2]] if sp is None else sp
-            inside = (joint_margins(self.params, rows) + LIMIT_TOL >= 0).all(axis=1)
+        def dist(psi: np.ndarray):  # psi (n, k) → D (n, k), rows (n, k, 7)
+            rows = free_plane_rows(self.params, R7, P7, t, b // 4, psi)[..., b % 2, :]
+            sing = np.abs(np.sin(rows[..., 1])) < SINGULAR_SPLIT  # a singular shoulder too
+            if sing.any():
+                r = rows[sing]
+                q1, q3, fits = split_shoulders(self.params, r[:, 0] + r[:, 2], q_ref, wts)
+                r[fits, 0], r[fits, 2] = q1[fits], q3[fits]
+                rows[sing] = r
+            inside = (joint_margins(self.params, rows) + LIMIT_TOL >= 0).all(axis=-1)
             rows = np.clip(rows, self.lower, self.upper)
-            return np.where(inside, (wts * (rows - q_ref) ** 2).sum(axis=1), np.inf), rows
+            return np.where(inside, (wts * (rows - q_ref) ** 2).sum(axis=-1), np.inf), rows
 
-        d, _ = dist(-math.pi + step * np.arange(n))
-        if not np.isfinite(d).any():
-            return None
-        k = int(np.argmin(d))
+        d, _ = dist(np.broadcast_to(-math.pi + step * np.arange(n), (t.size, n)))
+        k = np.argmin(d, axis=1)
+        dk = d[np.arange(t.size), k]
         lo, hi = -math.pi + step * k - step, -math.pi + step * k + step
         for _ in range(_FREE_ITERS):
             x1, x2 = hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo)
-            f1, f2 = dist(np.array([x1, x2]))[0]
-            lo, hi = (lo, x2) if f1 <= f2 else (x1, hi)
-        f, rows = dist(np.array([0.5 * (lo + hi)]))
-        if not f[0] <= d[k]:
-            f, rows = dist(np.array([-math.pi + step * k]))
-        ok = np.isfinite(f[0]) and self._passes(T[None], rows[None])[0, 0]
-        return rows[0] if ok else None
+            f = dist(np.stack([x1, x2], axis=1))[0]
+            left = f[:, 0] <= f[:, 1]
+            lo, hi = np.where(left, lo, x1), np.where(left, x2, hi)
+        f, rows = (v[:, 0] for v in dist(0.5 * (lo + hi)[:, None]))
+        back = ~(f <= dk)  # the refined plane no nearer than the grid's best: the grid's
+        if back.any():
+            f_k, rows_k = (v[:, 0] for v in dist((-math.pi + step * k)[:, None]))
+            f, rows = np.where(back, f_k, f), np.where(back[:, None], rows_k, rows)
+        ok = np.isfinite(dk) & np.isfinite(f) & self._passes(T[None], rows[None])[0]
+        return rows, ok
 
     def _golden_min(self, R7, P7, a, b, br, q_ref, wts):
         """Golden-section minimization of D_br on [a, b] (vectorized over searches): (q7, q)."""
