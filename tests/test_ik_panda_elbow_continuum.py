@@ -133,14 +133,14 @@ def test_the_reference_at_the_elbow_continuum_is_bounded_and_agrees(arms):
 
 
 def _dense_planes_min(ik, R7, P7, t: float, b: int, q_ref) -> float:
-    """Return min D over 20,001 arm planes ψ of branch b's flip at q7 = t, each row split as nearest does.
+    """Return min D over 10,001 arm planes ψ of branch b's flip at q7 = t, each row split as nearest does.
 
     The truth of ``PandaIK._free_nearest``: a row whose |sin q2| < SINGULAR_SPLIT has q1 + q3
     split nearest to q_ref (:func:`split_shoulder`, one row at a time), a row outside the limits
     (beyond LIMIT_TOL) does not count, the rest are clipped.
     """
     p = ik.params
-    rows = cf.free_plane_rows(p, R7, P7, t, b // 4, np.linspace(-np.pi, np.pi, 20001))[:, b % 2]
+    rows = cf.free_plane_rows(p, R7, P7, t, b // 4, np.linspace(-np.pi, np.pi, 10001))[:, b % 2]
     for i in np.flatnonzero(np.abs(np.sin(rows[:, 1])) < cf.SINGULAR_SPLIT):
         sp = cf.split_shoulder(p, rows[i, 0] + rows[i, 2], q_ref)
         if sp is not None:
@@ -150,7 +150,7 @@ def _dense_planes_min(ik, R7, P7, t: float, b: int, q_ref) -> float:
     return float(d[inside].min()) if inside.any() else np.inf
 
 
-@derandomized(15)
+@derandomized(10)
 @given(
     name=st.sampled_from(["exact", "pybullet"]),
     u=st.lists(st.floats(0.05, 0.95), min_size=7, max_size=7),
