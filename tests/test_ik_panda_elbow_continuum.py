@@ -136,15 +136,14 @@ def _dense_planes_min(ik, R7, P7, t: float, b: int, q_ref) -> float:
     """Return min D over 10,001 arm planes ψ of branch b's flip at q7 = t, each row split as nearest does.
 
     The truth of ``PandaIK._free_nearest``: a row whose |sin q2| < SINGULAR_SPLIT has q1 + q3
-    split nearest to q_ref (:func:`split_shoulder`, one row at a time), a row outside the limits
-    (beyond LIMIT_TOL) does not count, the rest are clipped.
+    split nearest to q_ref (``split_shoulders``, held to a dense scan of the splits below), a
+    row outside the limits (beyond LIMIT_TOL) does not count, the rest are clipped.
     """
     p = ik.params
     rows = cf.free_plane_rows(p, R7, P7, t, b // 4, np.linspace(-np.pi, np.pi, 10001))[:, b % 2]
-    for i in np.flatnonzero(np.abs(np.sin(rows[:, 1])) < cf.SINGULAR_SPLIT):
-        sp = cf.split_shoulder(p, rows[i, 0] + rows[i, 2], q_ref)
-        if sp is not None:
-            rows[i, 0], rows[i, 2] = sp
+    i = np.flatnonzero(np.abs(np.sin(rows[:, 1])) < cf.SINGULAR_SPLIT)
+    q1, q3, fits = cf.split_shoulders(p, rows[i, 0] + rows[i, 2], q_ref)
+    rows[i[fits], 0], rows[i[fits], 2] = q1[fits], q3[fits]
     inside = (cf.joint_margins(p, rows) + cf.LIMIT_TOL >= 0).all(axis=1)
     d = ((np.clip(rows, ik.lower, ik.upper) - q_ref) ** 2).sum(axis=1)
     return float(d[inside].min()) if inside.any() else np.inf
