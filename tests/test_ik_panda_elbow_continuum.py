@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import derandomized, robot_urdf
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
 import planner as pl
@@ -220,3 +220,37 @@ def test_split_shoulders_is_the_nearest_split_of_each_total(arms, totals, ref, w
             assert p.lower[0] <= a1 <= p.upper[0] and p.lower[2] <= a3 <= p.upper[2]
             assert abs(math.remainder(a1 + a3 - total, 2.0 * np.pi)) <= 1e-12
             assert w1 * (a1 - ref[0]) ** 2 + w3 * (a3 - ref[2]) ** 2 <= best + 1e-12
+
+
+@derandomized(10)
+@given(
+    u=st.lists(st.sampled_from([0.005, 0.995]) | st.floats(0.01, 0.99), min_size=7, max_size=7),
+    q4=st.floats(-12.0, -6.0).map(lambda e: -(10.0**e)),
+)
+@example(
+    u=[0.995, 0.5345399999613429, 0.8496131524892203, 0.09766910906325425, 0.7713298812002247, 0.995,
+       0.24358292183081934],
+    q4=-5.898367420110658e-10,
+)  # fmt: skip
+def test_solve_at_the_seeds_q7_next_to_the_elbow_continuum(arms, u, q4):
+    """On pybullet's text, q4 within 1e-12 … 1e-6 below its limit 0: q's own q7 holds solutions.
+
+    q is a solution at its own q7, so ``solve(T, q7)`` has rows there (each reproducing T by
+    Pinocchio's forward kinematics within the limits) and q7 lies in ``intervals(T)``, compiled
+    and NumPy; compiled, the intervals also against the dense q7 scan (:func:`_check_intervals`).
+    The example (a seeded draw, q1 and q6 at 0.5 % of their ranges from a limit) had, at q's own
+    q7, |w4y Ŵ·z6| = 1.8719e-10 m against |w4x |h|| = 1.8639e-10 m (the ideal arm at the rounded
+    arm's pose, q4 = −5.9e-10: a 0/0): cos ψ = 1.0043, no arm plane, ``solve`` empty and q7
+    2.6e-12 rad past its interval's end, though the plane at cos ψ = 1 reproduces T to 3.7e-12.
+    An arm plane now exists to |w4y Ŵ·z6| ≤ |w4x |h|| + PLANE_TOL (1e-11 m).
+    """
+    ik = arms["pybullet"]
+    q = ik.lower + np.array(u) * (ik.upper - ik.lower)
+    q[3] = q4
+    T = ik.arm.fk(q)
+    for solver in (ik, ik.reference()):
+        rows = solver.solve(T, q[6])
+        assert len(rows), ("no row at q's own q7", solver.compiled, q.tolist())
+        assert all(_is_answer(ik, r, T) for r in rows), q.tolist()
+        assert _inside(q[6], solver.intervals(T), tol=0.0), (solver.compiled, q.tolist())
+    _check_intervals(ik, q, ik.intervals(T))

@@ -77,6 +77,7 @@ __all__ = [
     "SINGULAR_SPLIT",
     "CONTINUUM",
     "ELBOW_CONTINUUM",
+    "PLANE_TOL",
     "joint_margins",
     "elbow_g",
     "free_plane_rows",
@@ -93,6 +94,7 @@ SKIP = 0.5  # rad: the q7 search's margin stops at the first term below −SKIP 
 SINGULAR_SPLIT = 1e-6  # |sin q2| below this: the shoulder is singular, q1 + q3 is re-split (PandaIK)
 CONTINUUM = 1e-10  # sin q2 below this: the shoulder is on its continuum (any split of q1 + q3 holds)
 ELBOW_CONTINUUM = 1e-10  # m: |(w4x |h|, w4y Ŵ·z6)| below this: the elbow is on its continuum (any ψ)
+PLANE_TOL = 1e-11  # m: |w4y Ŵ·z6| ≤ |w4x |h|| + this counts as an arm plane (m_ψ of branches; clamped)
 _FREE_GRID = 64  # arm planes tried on the elbow's continuum, then refined
 _FREE_ITERS = 50
 _GOLD = 0.5 * (math.sqrt(5.0) - 1.0)
@@ -199,8 +201,8 @@ def branches(p: PandaParams, R7: np.ndarray, P7: np.ndarray, q7) -> tuple[np.nda
     with np.errstate(divide="ignore", invalid="ignore"):
         e1 = h / hn
         cpsi = -w4y * _dot(Wh, z6)[:, None] / (w4x * hn)  # (n, 2)
+        m_psi = np.where(np.isfinite(cpsi), 1.0 - np.abs(cpsi) + PLANE_TOL / np.abs(w4x * hn), -np.inf)
     e2 = _cross(Wh, e1)
-    m_psi = np.where(np.isfinite(cpsi), 1.0 - np.abs(cpsi), -np.inf)
     cps = _snap(np.nan_to_num(cpsi, nan=0.0))
     sps = np.sqrt(1.0 - cps * cps)
     sps = np.stack([sps, -sps], axis=2)  # (n, 2e, 2ψ)

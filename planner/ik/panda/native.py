@@ -105,7 +105,7 @@ def parameters(p: PandaParams, arm, tol: tuple[float, float, float]) -> np.ndarr
     values += [cf.CONTINUUM, ivl._NEAR_POLE, ivl._POLE_STEP, ivl._POLE_ITERS, ivl._POLE_FAR, ivl._POLE_MIN]
     elbow = float(bool(p.elbow_singular))
     values += [cf.ELBOW_CONTINUUM, elbow, cf._FREE_GRID, cf._FREE_ITERS, ivl._NEAR_ELBOW, cf.SNAP]
-    values += [ivl._RATE_SAFETY, ivl._DISTINCT, float(p.chain is not None), correction.BAND]
+    values += [ivl._RATE_SAFETY, ivl._DISTINCT, float(p.chain is not None), correction.BAND, cf.PLANE_TOL]
     return np.ascontiguousarray(values, dtype=float)
 
 

@@ -55,7 +55,8 @@
 #define PRM_DISTINCT 160
 #define PRM_INEXACT 161
 #define PRM_BAND 162
-#define PRM_SIZE 163
+#define PRM_PLANE_TOL 163
+#define PRM_SIZE 164
 
 static const double TWO_PI = 6.283185307179586;
 static const double PI = 3.141592653589793;
@@ -473,7 +474,8 @@ static void point_chosen(const double *prm, const Pose *P, double t, int full, i
         double px = a4 + a5 * c4 - d5 * s4, pz = d3 + a5 * s4 + d5 * c4, ipn = 1.0 / sqrt(px * px + pz * pz);
         double w4x = px * c4 + pz * s4, w4y = -px * s4 + pz * c4;
         double cpsi = -w4y * wz / (w4x * hn);
-        double t_psi = (isfinite(cpsi) ? 1.0 - fabs(cpsi) : -INFINITY) + rtol;
+        /* an arm plane where |w4y Ŵ·z6| ≤ |w4x |h|| + plane_tol (closed_form.PLANE_TOL; cos ψ clamped) */
+        double t_psi = (isfinite(cpsi) ? 1.0 - fabs(cpsi) + prm[PRM_PLANE_TOL] / fabs(w4x * hn) : -INFINITY) + rtol;
         /* on the elbow's continuum the arm plane is free: per flip the plane of the largest margin */
         int free_plane = prm[PRM_ELBOW] > 0.0 && hypot(w4x * hn, w4y * wz) < prm[PRM_ECONT];
         if (free_plane) t_psi = 1.0 + rtol;
@@ -1521,8 +1523,8 @@ static void psi_margins(const double *prm, const Pose *P, double t, double f[2])
         double sxe = ie == 0 ? sx : -sx, cf = prm[PRM_CPHI4], sf = prm[PRM_SPHI4];
         double c4 = cf * xs - sf * sxe, s4 = sf * xs + cf * sxe;
         double px = a4 + a5 * c4 - d5 * s4, pz = d3 + a5 * s4 + d5 * c4;
-        double c = -(-px * s4 + pz * c4) * wz / ((px * c4 + pz * s4) * hn);
-        f[ie] = isfinite(c) ? 1.0 - fabs(c) : NAN;
+        double g1 = (px * c4 + pz * s4) * hn, c = -(-px * s4 + pz * c4) * wz / g1;
+        f[ie] = isfinite(c) ? 1.0 - fabs(c) + prm[PRM_PLANE_TOL] / fabs(g1) : NAN;
     }
 }
 
