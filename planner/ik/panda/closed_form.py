@@ -28,13 +28,18 @@ i.e. the base frame moved by joint 1's placement, so that the shoulder S is the 
    (S→W in the joint-4 frame; w4y = d5 + d3 c4 − a4 s4 ≠ 0 since |d5| > √(d3² + a4²)).
    With h = z6 × Ŵ, e1 = h/|h|, e2 = Ŵ × e1 and m = cos ψ e1 + sin ψ e2, y4 · z6 = 0 reads
 
-       cos ψ = −w4y (Ŵ·z6) / (w4x |h|),   ψ = ±acos(·)       (margin 1 − |cos ψ|),
+       cos ψ = −w4y (Ŵ·z6) / (w4x |h|),   ψ = ±acos(·)       (margin 1 − |cos ψ| + PLANE_TOL / |w4x |h||),
 
    and R03 = Ŵ p̂ᵀ + m ŷᵀ + (Ŵ × m) k̂ᵀ. Where w4x = a4 cos q4 + a5 + d3 sin q4 = 0 (joint
    5's axis through the shoulder: q4 = 0 on the Panda, within pybullet's limits) and
    Ŵ·z6 = 0 this reads 0 = 0: the **elbow's continuum**, every arm plane holds, q5 turning
    with it (|(w4x |h|, w4y Ŵ·z6)| < ELBOW_CONTINUUM; :func:`_free_planes` takes, per shoulder
-   flip, the plane of the largest margin of q1, q2, q3, q5 to their limits).
+   flip, the plane of the largest margin of q1, q2, q3, q5 to their limits). A plane counts
+   as existing to |w4y Ŵ·z6| ≤ |w4x |h|| + PLANE_TOL (1e-11 m; cos ψ clamped to ±1): next to
+   the continuum both sides are ~1e-10 m and their ratio a 0/0 that rounding moves by 1e-3
+   (the ideal arm's closed form at a rounded arm's pose, q4 = −5.9e-10: cos ψ = 1.0043 where
+   the plane at cos ψ = 1 reproduces the pose to 4e-12); where |w4x |h|| ≥ 1 cm the term
+   adds ≤ 1e-9 to the margin.
 5. **The shoulder** q1, q2, q3: R03 = Rz(q1) Ry(q2) Rz(q3) (joint placements Rx(∓π/2)),
    a ZYZ decomposition with two branches (shoulder flip) s = ±1:
 
@@ -171,7 +176,8 @@ def branches(p: PandaParams, R7: np.ndarray, P7: np.ndarray, q7) -> tuple[np.nda
     m_reach : (n, 8)
         1 − |x| of step 3 (≥ 0: the triangle closes).
     m_psi : (n, 8)
-        1 − |cos ψ| of step 4 (≥ 0: an arm plane exists); −inf where undefined.
+        1 − |cos ψ| + PLANE_TOL / |w4x |h|| of step 4 (≥ 0: an arm plane exists); −inf where
+        undefined.
     """
     q7 = np.asarray(q7, dtype=float).reshape(-1)
     n = q7.shape[0]
