@@ -28,13 +28,18 @@ i.e. the base frame moved by joint 1's placement, so that the shoulder S is the 
    (S→W in the joint-4 frame; w4y = d5 + d3 c4 − a4 s4 ≠ 0 since |d5| > √(d3² + a4²)).
    With h = z6 × Ŵ, e1 = h/|h|, e2 = Ŵ × e1 and m = cos ψ e1 + sin ψ e2, y4 · z6 = 0 reads
 
-       cos ψ = −w4y (Ŵ·z6) / (w4x |h|),   ψ = ±acos(·)       (margin 1 − |cos ψ|),
+       cos ψ = −w4y (Ŵ·z6) / (w4x |h|),   ψ = ±acos(·)       (margin 1 − |cos ψ| + PLANE_TOL / |w4x |h||),
 
    and R03 = Ŵ p̂ᵀ + m ŷᵀ + (Ŵ × m) k̂ᵀ. Where w4x = a4 cos q4 + a5 + d3 sin q4 = 0 (joint
    5's axis through the shoulder: q4 = 0 on the Panda, within pybullet's limits) and
    Ŵ·z6 = 0 this reads 0 = 0: the **elbow's continuum**, every arm plane holds, q5 turning
    with it (|(w4x |h|, w4y Ŵ·z6)| < ELBOW_CONTINUUM; :func:`_free_planes` takes, per shoulder
-   flip, the plane of the largest margin of q1, q2, q3, q5 to their limits).
+   flip, the plane of the largest margin of q1, q2, q3, q5 to their limits). A plane counts
+   as existing to |w4y Ŵ·z6| ≤ |w4x |h|| + PLANE_TOL (1e-11 m; cos ψ clamped to ±1): next to
+   the continuum both sides are ~1e-10 m and their ratio a 0/0 that rounding moves by 1e-3
+   (the ideal arm's closed form at a rounded arm's pose, q4 = −5.9e-10: cos ψ = 1.0043 where
+   the plane at cos ψ = 1 reproduces the pose to 4e-12); where |w4x |h|| ≥ 1 cm the term
+   adds ≤ 1e-9 to the margin.
 5. **The shoulder** q1, q2, q3: R03 = Rz(q1) Ry(q2) Rz(q3) (joint placements Rx(∓π/2)),
    a ZYZ decomposition with two branches (shoulder flip) s = ±1:
 
@@ -72,10 +77,12 @@ __all__ = [
     "flange",
     "branches",
     "split_shoulder",
+    "split_shoulders",
     "shoulder_sum",
     "SINGULAR_SPLIT",
     "CONTINUUM",
     "ELBOW_CONTINUUM",
+    "PLANE_TOL",
     "joint_margins",
     "elbow_g",
     "free_plane_rows",
@@ -92,6 +99,7 @@ SKIP = 0.5  # rad: the q7 search's margin stops at the first term below −SKIP 
 SINGULAR_SPLIT = 1e-6  # |sin q2| below this: the shoulder is singular, q1 + q3 is re-split (PandaIK)
 CONTINUUM = 1e-10  # sin q2 below this: the shoulder is on its continuum (any split of q1 + q3 holds)
 ELBOW_CONTINUUM = 1e-10  # m: |(w4x |h|, w4y Ŵ·z6)| below this: the elbow is on its continuum (any ψ)
+PLANE_TOL = 1e-11  # m: |w4y Ŵ·z6| ≤ |w4x |h|| + this counts as an arm plane (m_ψ of branches; clamped)
 _FREE_GRID = 64  # arm planes tried on the elbow's continuum, then refined
 _FREE_ITERS = 50
 _GOLD = 0.5 * (math.sqrt(5.0) - 1.0)
@@ -168,7 +176,8 @@ def branches(p: PandaParams, R7: np.ndarray, P7: np.ndarray, q7) -> tuple[np.nda
     m_reach : (n, 8)
         1 − |x| of step 3 (≥ 0: the triangle closes).
     m_psi : (n, 8)
-        1 − |cos ψ| of step 4 (≥ 0: an arm plane exists); −inf where undefined.
+        1 − |cos ψ| + PLANE_TOL / |w4x |h|| of step 4 (≥ 0: an arm plane exists); −inf where
+        undefined.
     """
     q7 = np.asarray(q7, dtype=float).reshape(-1)
     n = q7.shape[0]
@@ -198,8 +207,8 @@ def branches(p: PandaParams, R7: np.ndarray, P7: np.ndarray, q7) -> tuple[np.nda
     with np.errstate(divide="ignore", invalid="ignore"):
         e1 = h / hn
         cpsi = -w4y * _dot(Wh, z6)[:, None] / (w4x * hn)  # (n, 2)
+        m_psi = np.where(np.isfinite(cpsi), 1.0 - np.abs(cpsi) + PLANE_TOL / np.abs(w4x * hn), -np.inf)
     e2 = _cross(Wh, e1)
-    m_psi = np.where(np.isfinite(cpsi), 1.0 - np.abs(cpsi), -np.inf)
     cps = _snap(np.nan_to_num(cpsi, nan=0.0))
     sps = np.sqrt(1.0 - cps * cps)
     sps = np.stack([sps, -sps], axis=2)  # (n, 2e, 2ψ)
@@ -273,9 +282,11 @@ def _plane_rows(p: PandaParams, elbow: tuple, frame: tuple, m: np.ndarray) -> np
     out[..., 4] = q5[..., None]
     out[..., 5] = q6[..., None]
     out[..., 6] = np.broadcast_to(q7, q5.shape)[..., None]
-    for idx in zip(*np.nonzero(sin2 < CONTINUUM), strict=True):  # on the shoulder's continuum
-        for i_s in range(2):
-            out[idx + (i_s, [0, 2])] = centre_split(p, out[idx + (i_s, 0)] + out[idx + (i_s, 2)])
+    on = sin2 < CONTINUUM  # on the shoulder's continuum: both flips split at the centre
+    if on.any():
+        rows = out[on]  # (k, 2s, 7)
+        rows[..., 0], rows[..., 2] = centre_split(p, rows[..., 0] + rows[..., 2])
+        out[on] = rows
     return out
 
 
@@ -320,11 +331,18 @@ def elbow_g(p: PandaParams, R7, P7, t: np.ndarray, ie: int) -> tuple[np.ndarray,
     return live, g
 
 
-def free_plane_rows(p: PandaParams, R7, P7, t: float, ie: int, psi: np.ndarray) -> np.ndarray:
-    """Return the rows (k, 2s, 7), wrapped, of elbow ie at q7 = t for the arm planes ψ (k,)."""
-    _, _, elbow, frame, e1, e2 = _elbow(p, R7, P7, np.array([t]), ie)
-    m = np.cos(psi)[:, None] * e1 + np.sin(psi)[:, None] * e2
-    return wrapped(p, _plane_rows(p, tuple(v[0] for v in elbow), tuple(v[0] for v in frame), m))
+def free_plane_rows(p: PandaParams, R7, P7, t, ie: int, psi: np.ndarray) -> np.ndarray:
+    """Return the rows, wrapped, of elbow ie at q7 = t for the arm planes ψ.
+
+    t a float and ψ (k,): rows (k, 2s, 7); t (n,) and ψ (n, k) (k planes at each q7, searched
+    together): rows (n, k, 2s, 7).
+    """
+    tt = np.asarray(t, dtype=float)
+    _, _, elbow, frame, e1, e2 = _elbow(p, R7, P7, tt.reshape(-1), ie)
+    ps = np.asarray(psi, dtype=float).reshape(tt.size, -1)
+    m = np.cos(ps)[..., None] * e1[:, None, :] + np.sin(ps)[..., None] * e2[:, None, :]
+    rows = wrapped(p, _plane_rows(p, tuple(v[:, None] for v in elbow), tuple(v[:, None] for v in frame), m))
+    return rows if tt.ndim else rows[0]
 
 
 def _free_planes(p: PandaParams, elbow, frame, e1, e2) -> np.ndarray:
@@ -395,23 +413,23 @@ def _rz_chain(q: np.ndarray) -> np.ndarray:
     return rx90 @ rz(q[3]) @ ry(q[4]) @ rz(q[5])
 
 
-def centre_split(p: PandaParams, total: float) -> tuple[float, float]:
+def centre_split(p: PandaParams, total) -> tuple[np.ndarray, np.ndarray]:
     """Split q1 + q3 ≡ ``total`` (mod 2π) at the centre of the widest range of q1 that keeps both in limits.
 
-    On the shoulder's continuum (sin q2 < CONTINUUM: z3 = z1, R03 = Rz(q1 + q3) to 1e-10)
-    every split reproduces the pose to ≤ sin q2 · |Δ(q1 − q3)| · reach, and this one is
-    within the limits whenever any split is. For q1 + q3 = t + 2πk the q1 that keep both
-    in limits are [max(lo1, t − hi3), min(hi1, t − lo3)]; of the k ∈ −2…2 the widest
-    (or, when none is feasible, the least negative) is taken, q1 its midpoint.
+    ``total`` [rad], any shape (elementwise); returns (q1, q3) of that shape. On the shoulder's
+    continuum (sin q2 < CONTINUUM: z3 = z1, R03 = Rz(q1 + q3) to 1e-10) every split reproduces
+    the pose to ≤ sin q2 · |Δ(q1 − q3)| · reach, and this one is within the limits whenever any
+    split is. For q1 + q3 = t + 2πk the q1 that keep both in limits are [max(lo1, t − hi3),
+    min(hi1, t − lo3)]; of the k ∈ −2…2 the widest (the first of equal widths, or, when none
+    is feasible, the least negative) is taken, q1 its midpoint (``centre_split`` of
+    ``q7_search.c``, one total at a time).
     """
     lo1, hi1, lo3, hi3 = p.lower[0], p.upper[0], p.lower[2], p.upper[2]
-    segments = []
-    for k in range(-2, 3):
-        t = total + _TWO_PI * k
-        a, b = max(lo1, t - hi3), min(hi1, t - lo3)
-        segments.append((b - a, 0.5 * (a + b), t))
-    _, q1, t = max(segments, key=lambda seg: seg[0])
-    return q1, t - q1
+    t = np.asarray(total, dtype=float)[..., None] + _TWO_PI * np.arange(-2, 3)  # (…, 5)
+    a, b = np.maximum(lo1, t - hi3), np.minimum(hi1, t - lo3)
+    k = np.argmax(b - a, axis=-1)[..., None]  # the first widest
+    q1 = np.take_along_axis(0.5 * (a + b), k, axis=-1)[..., 0]
+    return q1, np.take_along_axis(t, k, axis=-1)[..., 0] - q1
 
 
 def split_shoulder(
@@ -425,6 +443,8 @@ def split_shoulder(
 
     On the line q1 + q3 = t = total + 2πk the nearest point to (r1, r3) is
     q1 = (w1 r1 + w3 (t − r3)) / (w1 + w3), clipped to the segment the two ranges leave.
+    In Python floats (it runs on every call of ``nearest`` next to the shoulder's continuum);
+    :func:`split_shoulders` is the same for many totals at once.
     """
     r1, r3 = (0.0, 0.0) if ref is None else (float(ref[0]), float(ref[2]))
     w1, w3 = (1.0, 1.0) if weights is None else (float(weights[0]), float(weights[2]))
@@ -442,3 +462,29 @@ def split_shoulder(
         if best is None or d < best[0]:
             best = (d, q1, t - q1)
     return None if best is None else (best[1], best[2])
+
+
+def split_shoulders(
+    p: PandaParams, total: np.ndarray, ref: np.ndarray | None, weights: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return (q1, q3, fits) (n,): each of the totals (n,) [rad] split as :func:`split_shoulder` does.
+
+    Vectorized (the free-plane search of the NumPy ``nearest`` splits thousands of rows at
+    once). On the line q1 + q3 = t = total + 2πk (k = −3 … 3) the nearest point to (r1, r3)
+    is q1 = (w1 r1 + w3 (t − r3)) / (w1 + w3), clipped to the segment [max(lo1, t − hi3),
+    min(hi1, t − lo3)] the two ranges leave; the nearest of the k whose segment is not empty
+    (the first of equal distances) is taken. ``fits`` is False where no segment is (q1, q3
+    then meaningless).
+    """
+    r1, r3 = (0.0, 0.0) if ref is None else (float(ref[0]), float(ref[2]))
+    w1, w3 = (1.0, 1.0) if weights is None else (float(weights[0]), float(weights[2]))
+    if not w1 + w3 > 0.0:
+        w1 = w3 = 1.0
+    lo1, hi1, lo3, hi3 = p.lower[0], p.upper[0], p.lower[2], p.upper[2]
+    t = np.asarray(total, dtype=float)[:, None] + _TWO_PI * np.arange(-3, 4)  # (n, 7)
+    a, b = np.maximum(lo1, t - hi3), np.minimum(hi1, t - lo3)  # q1 range that keeps q3 = t − q1 in range
+    q1 = np.minimum(np.maximum((w1 * r1 + w3 * (t - r3)) / (w1 + w3), a), b)
+    d = np.where(a <= b, w1 * (q1 - r1) ** 2 + w3 * (t - q1 - r3) ** 2, np.inf)
+    k = np.argmin(d, axis=1)[:, None]
+    q1 = np.take_along_axis(q1, k, axis=1)[:, 0]
+    return q1, np.take_along_axis(t, k, axis=1)[:, 0] - q1, (a <= b).any(axis=1)
