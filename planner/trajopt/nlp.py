@@ -95,6 +95,13 @@ _IPOPT = {
 }
 _CFLAGS = "-O1 -fPIC -shared"
 _WARM = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-6}
+#: The warm solver's further options for an NLP with via rows. Its warm solves are the trials
+#: of the free-time search (:func:`planner.trajopt.via.search`; min_jerk starts a via NLP cold
+#: otherwise), where a failed solve counts as no decrease. Measured on the held-out Panda
+#: pick-and-place family and the via tests (benchmarks/trajopt.md, pick6): trials that solved
+#: took 2-43 iterations, infeasible ones 47-191 (24 of 32 over 60), proving local infeasibility
+#: in IPOPT's restoration phase; 60 ends those sooner (NotConverged: no decrease, as before).
+_TRIAL = {"ipopt.max_iter": 60}
 _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed")
 
@@ -721,7 +728,8 @@ class HandNLP:
         """Return the IPOPT solver with the warm-start options (built at first use; unpacked with a copy)."""
         if self._warm_solver is None:
             assert self._problem is not None and self._options is not None  # built here: a copy has it
-            self._warm_solver = _nlpsol(self._problem, {**self._options, **_WARM})
+            trial = _TRIAL if self.vias else {}
+            self._warm_solver = _nlpsol(self._problem, {**self._options, **_WARM, **trial})
         return self._warm_solver
 
     _FUNCTIONS = ("solver", "oracle", "hand_cost", "hess_lag")  # the attributes a cached copy restores
@@ -864,7 +872,8 @@ class HandNLP:
         ``multipliers`` = (λ_x, λ_g) of a nearby
         solve (a seed's), IPOPT starts from them too (``warm_start_init_point``, barrier
         parameter μ₀ = 10⁻⁶ instead of 0.1: the seed is near the central path's end, and
-        4 iterations instead of 6 suffice for a 1 cm moved target). Raises
+        4 iterations instead of 6 suffice for a 1 cm moved target); with via rows, at most
+        :data:`_TRIAL`'s iterations (NotConverged past them: a free-time search's trial). Raises
         :class:`InfeasibleProblem` or :class:`NotConverged` with IPOPT's return status, and
         the SIGINT handler's exception (KeyboardInterrupt) when Ctrl-C stopped the solve.
         """
@@ -966,6 +975,7 @@ def nlp_key(
         "vias": [list(v) for v in vias],
         "ipopt": sorted((k, repr(v)) for k, v in _IPOPT.items()),
         "warm": sorted((k, repr(v)) for k, v in _WARM.items()),
+        "trial": sorted((k, repr(v)) for k, v in _TRIAL.items()),
         "derivatives": derivatives,
         "cflags": _CFLAGS,
     }
