@@ -99,8 +99,9 @@ _WARM = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-6}
 #: of the free-time search (:func:`planner.trajopt.via.search`; min_jerk starts a via NLP cold
 #: otherwise), where a failed solve counts as no decrease. Measured on the held-out Panda
 #: pick-and-place family and the via tests (benchmarks/trajopt.md, pick6): trials that solved
-#: took 2-43 iterations, infeasible ones 47-191 (24 of 32 over 60), proving local infeasibility
-#: in IPOPT's restoration phase; 60 ends those sooner (NotConverged: no decrease, as before).
+#: took 2-43 iterations (405), infeasible ones 47-503 (35, 33 over 60), proving local
+#: infeasibility in IPOPT's restoration phase; 60 ends those sooner (NotConverged: no decrease,
+#: as before), the searches' paths and answers unchanged there.
 _TRIAL = {"ipopt.max_iter": 60}
 _SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _INFEASIBLE = ("Infeasible_Problem_Detected", "Restoration_Failed")
