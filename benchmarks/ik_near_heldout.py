@@ -79,24 +79,14 @@ def pose_error(arm, s, T) -> float:
 
 
 def truth(arm, ik, T, q, q_ref, starts) -> tuple[float, str]:
-    """Return (the least ‖x − q_ref‖ over q and the descended numeric answers, which start found it)."""
-    import planner as pl
+    """Return (the least ‖x − q_ref‖ over q and the descended numeric answers, which start found it).
 
-    best, where = float(np.linalg.norm(q - q_ref)), "q"
-    for name, start in [("q_ref", q_ref), ("q", q)] + [(f"random {i}", s) for i, s in enumerate(starts)]:
-        try:
-            y = pl.ik.solve_numeric(arm, T, start, closed_form=False, tol=1e-12)
-        except pl.errors.PlannerError:
-            continue
-        for _ in range(3):
-            for step in (ik._polisher.descend, ik._polisher.descend_flat):
-                x = step(T, y, q_ref, tol=5e-13)
-                if np.linalg.norm(x - q_ref) < np.linalg.norm(y - q_ref) and ik._passes(T, x[None])[0]:
-                    y = x
-        if pose_error(arm, y, T) <= 1e-12 and np.all(y >= arm.lower) and np.all(y <= arm.upper):
-            if float(np.linalg.norm(y - q_ref)) < best:
-                best, where = float(np.linalg.norm(y - q_ref)), name
-    return best, where
+    tests/test_ik_near_singular_pairs.py's ``multistart``, the tests' truth.
+    """
+    sys.path.insert(0, os.path.join(HERE, os.pardir, "tests"))
+    from test_ik_near_singular_pairs import multistart
+
+    return multistart(arm, ik, T, q, q_ref, starts)
 
 
 def main() -> None:

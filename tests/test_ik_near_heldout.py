@@ -14,29 +14,15 @@ import numpy as np
 from conftest import derandomized
 from hypothesis import given
 from test_ik_near_rounded import pose_error, rounded  # noqa: F401 (the fixture)
-from test_ik_near_singular_pairs import both_pairs
+from test_ik_near_singular_pairs import both_pairs, multistart
 
-import planner as pl
 from planner.ik import analytic
 
 
 def multistart_best(arm, ik, T, q, q_ref, *, starts: int = 8, seed: int = 0) -> float:
     """Return the least ‖x − q_ref‖ over q and the numeric IK's descended answers (module docstring)."""
-    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
-    best = float(np.linalg.norm(q - q_ref))
-    for start in [q_ref, q, *np.random.default_rng(seed).uniform(lo, hi, (starts, 7))]:
-        try:
-            y = pl.ik.solve_numeric(arm, T, start, closed_form=False, tol=1e-12)
-        except pl.errors.PlannerError:
-            continue
-        for _ in range(3):
-            for step in (ik._polisher.descend, ik._polisher.descend_flat):
-                x = step(T, y, q_ref, tol=5e-13)
-                if np.linalg.norm(x - q_ref) < np.linalg.norm(y - q_ref) and ik._passes(T, x[None])[0]:
-                    y = x
-        if pose_error(arm, y, T) <= 1e-12 and np.all(y >= lo) and np.all(y <= hi):
-            best = min(best, float(np.linalg.norm(y - q_ref)))
-    return best
+    randoms = np.random.default_rng(seed).uniform(arm.lower, arm.upper, (starts, 7))
+    return multistart(arm, ik, T, q, q_ref, randoms)[0]
 
 
 def check(arm, ik, q, q_ref) -> None:

@@ -21,15 +21,16 @@ from test_ik_near_rounded import pose_error, rounded  # noqa: F401 (the fixture)
 import planner as pl
 
 
-def independent_best(arm, ik, T, q, q_ref) -> float:
-    """Return the least ‖x − q_ref‖ over q and the numeric IK's answers from q_ref and q, descended.
+def multistart(arm, ik, T, q, q_ref, starts) -> tuple[float, str]:
+    """Return (the least ‖x − q_ref‖ over q and the numeric IK's descended answers, the start that found it).
 
-    Each start's answer is descended toward q_ref by the two descents, three rounds, a step kept
-    where it is nearer and passes NearIK's check (FK to 1e-12 within the limits): solutions found
-    without NearIK's seeds.
+    The numeric IK (closed_form=False, tol 1e-12) from q_ref, q and each of ``starts`` (n, 7);
+    each answer is descended toward q_ref by the two descents, three rounds, a step kept where
+    it is nearer and passes NearIK's check (FK to 1e-12 within the limits): solutions found
+    without NearIK's seeds. The start is "q", "q_ref" or "random i".
     """
-    best = float(np.linalg.norm(q - q_ref))
-    for start in (q_ref, q):
+    best, where = float(np.linalg.norm(q - q_ref)), "q"
+    for name, start in [("q_ref", q_ref), ("q", q)] + [(f"random {i}", s) for i, s in enumerate(starts)]:
         try:
             y = pl.ik.solve_numeric(arm, T, start, closed_form=False, tol=1e-12)
         except pl.errors.PlannerError:
@@ -40,8 +41,14 @@ def independent_best(arm, ik, T, q, q_ref) -> float:
                 if np.linalg.norm(x - q_ref) < np.linalg.norm(y - q_ref) and ik._passes(T, x[None])[0]:
                     y = x
         if pose_error(arm, y, T) <= 1e-12 and np.all(y >= arm.lower) and np.all(y <= arm.upper):
-            best = min(best, float(np.linalg.norm(y - q_ref)))
-    return best
+            if float(np.linalg.norm(y - q_ref)) < best:
+                best, where = float(np.linalg.norm(y - q_ref)), name
+    return best, where
+
+
+def independent_best(arm, ik, T, q, q_ref) -> float:
+    """The least ‖x − q_ref‖ over q and the numeric IK's answers from q_ref and q (:func:`multistart`)."""
+    return multistart(arm, ik, T, q, q_ref, [])[0]
 
 
 def check(arm, ik, q, q_ref) -> None:
