@@ -52,13 +52,14 @@ def arms(tmp_path_factory):
         ik = analytic(arm)
         assert isinstance(ik, NearIK) and ik.structure == "panda" and 1e-10 < ik.deviation < 1e-5
         out[digits] = (arm, ik)
-    # pybullet's limits (q4's upper limit 0) on the 8-decimal text
+    # pybullet's limits (q4's upper limit 0) on the 8-decimal text ("q4_zero") and the 6-decimal one
     old = 'lower="-3.0718" upper="-0.0698"'
-    path = folder / "panda_8_q4_zero.urdf"
-    path.write_text(_rounded(text, 8).replace(old, 'lower="-3.0718" upper="0.0"'))
-    arm = pl.robots.from_urdf(str(path), tip="panda_link8")
-    assert arm.upper[3] == 0.0
-    out["q4_zero"] = (arm, analytic(arm))
+    for digits, key in ((8, "q4_zero"), (6, "q4_zero_6")):
+        path = folder / f"panda_{digits}_q4_zero.urdf"
+        path.write_text(_rounded(text, digits).replace(old, 'lower="-3.0718" upper="0.0"'))
+        arm = pl.robots.from_urdf(str(path), tip="panda_link8")
+        assert arm.upper[3] == 0.0
+        out[key] = (arm, analytic(arm))
     return out
 
 
@@ -253,3 +254,58 @@ def test_nearest_at_the_shoulder_with_joints_on_limits(arms, case):
     known = [q, ik._polisher.descend(T, q, q_ref, tol=1e-13)]
     best = min(float(np.linalg.norm(x - q_ref)) for x in known if _error(arm, x, T) <= 1e-12)
     assert np.linalg.norm(s - q_ref) <= best + 1e-5, (q.tolist(), q_ref.tolist())
+
+
+def _check_at_own_q7(arm, ik, q) -> None:
+    """solve(fk(q), q7) and solve_batch non-empty, each row T by the arm's FK (1e-12) in the limits at q7.
+
+    And q7 inside ``intervals(T)``.
+    """
+    T = arm.fk(q)
+    rows = ik.solve(T, q[6])
+    assert len(rows), q.tolist()
+    for r in rows:
+        assert _error(arm, r, T) <= 1e-12 and np.all(r >= arm.lower) and np.all(r <= arm.upper)
+        assert r[6] == q[6]
+    Q, ok = ik.solve_batch(T[None], np.array([q[6]]))
+    assert ok.any(), q.tolist()
+    assert all(_error(arm, r, T) <= 1e-12 and r[6] == q[6] for r in Q[0][ok[0]])
+    assert any(lo <= q[6] <= hi for lo, hi in ik.intervals(T)), (q.tolist(), ik.intervals(T))
+
+
+@pytest.fixture(scope="module")
+def q4_zero_arms(arms):
+    return {6: arms["q4_zero_6"], 8: arms["q4_zero"]}
+
+
+#: pq5's held-out miss (6 decimals): q4 = −1.76e-8, the elbow next to its continuum
+PQ5_MISS = [-1.5295, 1.745172, -1.6592, -1.76e-8, -0.01485, 3.4006, -2.6092]
+
+
+def test_the_pq5_miss_at_q4_next_to_zero(q4_zero_arms):
+    """solve(fk(q), q7) was empty, and intervals left q7 out.
+
+    The ideal arm has no row at q7; its nearest feasible q7 lies in a 1.2e-7-wide interval
+    1.3e-6 away, whose near end has only the other shoulder branch's row (q2 = −1.745): the
+    seed's branch is there only inside it.
+    """
+    arm, ik = q4_zero_arms[6]
+    _check_at_own_q7(arm, ik, np.array(PQ5_MISS))
+
+
+@derandomized(30)
+@given(
+    digits=st.sampled_from([6, 8]),
+    u=st.lists(st.floats(0.01, 0.99), min_size=7, max_size=7),
+    gap=st.floats(-12.0, -6.0),
+)
+def test_solve_and_intervals_at_q4_within_1e_6_of_zero(q4_zero_arms, digits, u, gap):
+    """q4 = −10^gap (1e-12 … 1e-6 below pybullet's limit 0), the other joints 1 % off their limits.
+
+    On main intervals(T) left the seed's q7 out on 39 of 200 such seeds (6 decimals; 25 of
+    200 with 8): the ideal arm's interval there, 1e-9 … 2e-6 wide, missed it by up to 7 δ.
+    """
+    arm, ik = q4_zero_arms[digits]
+    q = arm.lower + np.array(u) * (arm.upper - arm.lower)
+    q[3] = -(10.0**gap)
+    _check_at_own_q7(arm, ik, q)

@@ -724,35 +724,42 @@ class NearIK:
         return max(_FOLD_STEP, _FOLD_GAIN * self.deviation)
 
     def _nearest_feasible(self, T: np.ndarray, t: float) -> np.ndarray:
-        """Return the ideal arm's rows at its feasible parameter nearest t, the parameter set to t: (k, 7).
+        """Return the ideal arm's rows at its feasible parameters nearest t, the parameter set to t: (k, 7).
 
         Where the ideal arm has no row at or beside t (:meth:`_feasible_near`); else none.
         """
-        near = self._feasible_near(T, t)
-        if near is None:
-            return np.zeros((0, 7))
-        try:
-            rows = np.array(self.ideal.solve(T, near), dtype=float).reshape(-1, 7)
-        except (InvalidInput, SolverError):
-            return np.zeros((0, 7))
-        rows[:, self._hold] = t
-        return rows
+        rows: list[np.ndarray] = []
+        for near in self._feasible_near(T, t):
+            try:
+                found = np.array(self.ideal.solve(T, near), dtype=float).reshape(-1, 7)
+            except (InvalidInput, SolverError):
+                continue
+            found[:, self._hold] = t
+            rows.append(_apart(found, np.concatenate(rows) if rows else found[:0], _FOLD_SAME))
+        return np.concatenate(rows) if rows else np.zeros((0, 7))
 
-    def _feasible_near(self, T: np.ndarray, t: float) -> float | None:
-        """Return the ideal arm's feasible parameter nearest t within max(1e-6, 1000 δ) of it, or None.
+    def _feasible_near(self, T: np.ndarray, t: float) -> list[float]:
+        """Return the ideal arm's feasible parameters nearest t within r = max(1e-6, 1000 δ) of it.
 
-        E.g. on a Panda whose q4 upper limit is 0, at q4 = 0 the ideal arm's feasible set near
-        the real arm's q7 can be a 4e-10-wide interval 2e-10 from it.
+        The nearest interval's part within r of t: its point nearest t, its midpoint and its
+        far end ([] where no interval comes within r). E.g. on a Panda whose q4 upper limit is
+        0, at q4 = 0 the ideal arm's feasible set near the real arm's q7 can be a 4e-10-wide
+        interval 2e-10 from it; at q4 = −1.8e-8 (6 decimals) a 1.2e-7-wide one 1.3e-6 from it,
+        whose near end has only the other shoulder branch's row (that branch's interval ends
+        there, the seed's at the far end): the seed's branch only inside it.
         """
         try:
             ivs = self.ideal.intervals(T)
         except (InvalidInput, SolverError):
-            return None
-        ends = [min(max(t, lo), hi) for lo, hi in ivs]
-        if not ends:
-            return None
-        nearest = min(ends, key=lambda x: abs(x - t))
-        return nearest if abs(nearest - t) <= max(_FEASIBLE_REACH, _FEASIBLE_GAIN * self.deviation) else None
+            return []
+        reach = max(_FEASIBLE_REACH, _FEASIBLE_GAIN * self.deviation)
+        parts = [(max(lo, t - reach), min(hi, t + reach)) for lo, hi in ivs]
+        parts = [(lo, hi) for lo, hi in parts if lo <= hi]
+        if not parts:
+            return []
+        lo, hi = min(parts, key=lambda iv: abs(min(max(t, iv[0]), iv[1]) - t))
+        near = min(max(t, lo), hi)
+        return list(dict.fromkeys([near, 0.5 * (lo + hi), lo if near == hi else hi]))
 
     def solve_batch(self, Ts, ts) -> tuple[np.ndarray, np.ndarray]:
         """Vectorized :meth:`solve`: Ts (N, 4, 4), ts (N,) → q (N, B, 7) (NaN where not ok), ok (N, B)."""
@@ -773,11 +780,13 @@ class NearIK:
             sources += [(self.ideal, np.clip(ts - eps, lo, hi)), (self.ideal, np.clip(ts + eps, lo, hi))]
         if self._hold is not None and not ok.any(axis=1).all():
             # with no slot at all: the ideal arm's nearest feasible parameter (as solve)
-            at = np.array(ts, dtype=float)
-            for i in np.flatnonzero(~ok.any(axis=1)):
-                near = self._feasible_near(Ts[i], float(ts[i]))
-                at[i] = ts[i] if near is None else near
-            sources.append((self.ideal, at))
+            empty = np.flatnonzero(~ok.any(axis=1))
+            nears = {int(i): self._feasible_near(Ts[i], float(ts[i])) for i in empty}
+            for k in range(max(map(len, nears.values()), default=0)):
+                at = np.array(ts, dtype=float)
+                for i, near in nears.items():
+                    at[i] = near[k] if k < len(near) else ts[i]
+                sources.append((self.ideal, at))
         for solver, at in sources:
             if solver is None or ok.all():
                 continue
@@ -800,13 +809,37 @@ class NearIK:
         at the stretched elbow, which the real arm's reach, its shoulder and wrist points off
         the ideal ones by up to ~2δ each, can still contain), those of T moved just within it
         (:meth:`_within_reach`); farther beyond, none.
+
+        Where the parameter is a joint angle (θ1, q7), each interval is widened by the fold step
+        ε = max(1e-9, 100 δ) at both ends (within the joint's limits, overlaps merged): the real
+        arm's interval ends lie about ‖J⁺‖ η (η ≲ 10 δ) from the ideal arm's, which matters where
+        an interval is narrower than that. On a Panda whose q4 upper limit is 0 (pybullet's),
+        with q4 within 1e-6 of it, the ideal arm's interval near the seed's q7 was 1e-9 … 2e-6
+        wide and left that q7 out by up to 7 δ (39 of 200 seeds with 6 decimals, 25 of 200
+        with 8).
         """
         T = _pose(T)
         ivs = self.ideal.intervals(T, branch=branch)
         pulled = None if ivs else self._within_reach(T, most=self._reach_slack)
         if pulled is not None:
             ivs = self.ideal.intervals(pulled, branch=branch)
-        return ApproximateIntervals(ivs)
+        return ApproximateIntervals(self._padded(ivs))
+
+    def _padded(self, ivs) -> list[tuple[float, float]]:
+        """Return the intervals [(lo, hi)] widened by the fold step within the parameter joint's limits.
+
+        Overlapping ones merged; unchanged for the SRS arm angle (not a joint; :meth:`intervals`).
+        """
+        if self._hold is None or not ivs:
+            return list(ivs)
+        eps, bottom, top = self._fold_step(), self.lower[self._hold], self.upper[self._hold]
+        out: list[tuple[float, float]] = []
+        for lo, hi in sorted((max(lo - eps, bottom), min(hi + eps, top)) for lo, hi in ivs):
+            if out and lo <= out[-1][1]:
+                out[-1] = (out[-1][0], max(out[-1][1], hi))
+            else:
+                out.append((float(lo), float(hi)))
+        return out
 
     def branch_intervals(self, T) -> list[ApproximateIntervals]:
         """Per branch, the ideal arm's intervals, marked approximate (SRS arms only).
