@@ -40,9 +40,12 @@ farther from every structure get the numeric IK (:func:`planner.ik.solve_numeric
 
 Intervals are the ideal arm's (:class:`ApproximateIntervals`, ``approximate`` True): the
 real arm's feasible set differs from them by about the solutions' motion ‖J⁺‖ η, near the
-interval ends. A pose at the stretched elbow can lie just beyond the ideal arm's reach and
-within the real one's (pybullet's iiwa with π/2 written to 6 decimals: 6.5e-9 m beyond):
-within 4 δ of it, the intervals are those of the pose moved just within the ideal reach.
+interval ends; where the parameter is a joint angle (θ1, q7) each is widened by
+max(1e-9, 100 δ) at both ends, so that a narrow interval (the Panda with q4 next to a limit
+of 0) still holds the real arm's parameters (:meth:`NearIK.intervals`). A pose at the
+stretched elbow can lie just beyond the ideal arm's reach and within the real one's
+(pybullet's iiwa with π/2 written to 6 decimals: 6.5e-9 m beyond): within 4 δ of it, the
+intervals are those of the pose moved just within the ideal reach.
 
 Near aligned axes of an SRS arm (elbow stretched with θ2 = 0, θ6 = 0 or both: the aligned
 corner) the ideal arm's solutions are a 2- or 3-dimensional affine family, the real arm's a
