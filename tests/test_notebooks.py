@@ -1,8 +1,9 @@
 """The notebooks run from top to bottom (small settings: PLANNER_FAST=1).
 
-They run in one child process started right after collection (:func:`start_early`, called by
-the suite's conftest), so that their ~55 s overlap the tests before this file on the
-machine's other core; each test waits for its notebook's result. ``python
+In a single-process run they run in one child process started right after collection
+(:func:`start_early`, called by the suite's conftest), so that their ~55 s overlap the tests
+before this file on the machine's other core; each test waits for its notebook's result. In a
+pytest-xdist worker each test executes its own notebook. ``python
 tests/test_notebooks.py FOLDER`` is that child: it executes every notebook in turn and writes
 each executed notebook (or its error) into FOLDER.
 """
@@ -77,8 +78,28 @@ def stop_early() -> None:
         _RUN.clear()
 
 
-def _result(path: Path):
-    """The executed notebook of ``path`` from the child, waiting for it; fails with its error."""
+def _executed_here(path: Path, monkeypatch):
+    """Execute ``path`` in this process's kernel (a pytest-xdist worker: its tests are split)."""
+    monkeypatch.setenv("PLANNER_FAST", "1")
+    folder = Path(tempfile.mkdtemp(prefix="planner-notebook-"))
+    try:
+        _execute(path, folder)
+        error = folder / f"{path.stem}.error"
+        if error.exists():
+            pytest.fail(f"{path.name} failed:\n{error.read_text()[-3000:]}")
+        return nbformat.read(folder / f"{path.stem}.ipynb", as_version=4)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _result(path: Path, monkeypatch):
+    """The executed notebook of ``path`` from the child, waiting for it; fails with its error.
+
+    In a pytest-xdist worker (the notebooks' tests split between workers) each is executed by
+    the test itself instead (:func:`_executed_here`).
+    """
+    if not _RUN and os.environ.get("PYTEST_XDIST_WORKER"):
+        return _executed_here(path, monkeypatch)
     start_early()
     proc, folder = _RUN
     deadline = time.monotonic() + CELL_SECONDS * 20
@@ -101,8 +122,8 @@ def test_there_are_at_least_four_notebooks():
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
-def test_notebook_executes(path):
-    nb = _result(path)
+def test_notebook_executes(path, monkeypatch):
+    nb = _result(path, monkeypatch)
     errors = [
         o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"
     ]
