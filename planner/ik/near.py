@@ -88,7 +88,9 @@ from planner.ik.aligned import (
     slide,
     split,
 )
+from planner.ik.interval_sets import merge_intervals
 from planner.ik.polish import Polisher
+from planner.ik.srs import family
 from planner.ik.srs.search import family_member
 from planner.ik.srs.structure import joint_lines
 from planner.robots.arm import Arm
@@ -146,15 +148,6 @@ def _apart(rows: np.ndarray, known: np.ndarray, tol: float) -> np.ndarray:
         return rows
     gap = np.abs(rows[:, None, :] - known[None, :, :]).max(axis=2).min(axis=1)
     return rows[gap > tol]
-
-
-def _into(v: float, lo: float, hi: float, r: float) -> float:
-    """Return v shifted by a multiple of 2π into [lo, hi], the shift nearest r (none: clipped) [rad]."""
-    turn = 2.0 * math.pi
-    first = lo + (v - lo) % turn  # the lowest shift at or above lo
-    if first > hi:
-        return lo if lo - (first - turn) < first - hi else hi  # the nearer end
-    return first + turn * max(0.0, min(round((r - first) / turn), math.floor((hi - first) / turn)))
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -836,13 +829,7 @@ class NearIK:
         if self._hold is None or not ivs:
             return list(ivs)
         eps, bottom, top = self._fold_step(), self.lower[self._hold], self.upper[self._hold]
-        out: list[tuple[float, float]] = []
-        for lo, hi in sorted((max(lo - eps, bottom), min(hi + eps, top)) for lo, hi in ivs):
-            if out and lo <= out[-1][1]:
-                out[-1] = (out[-1][0], max(out[-1][1], hi))
-            else:
-                out.append((float(lo), float(hi)))
-        return out
+        return merge_intervals((float(max(lo - eps, bottom)), float(min(hi + eps, top))) for lo, hi in ivs)
 
     def branch_intervals(self, T) -> list[ApproximateIntervals]:
         """Per branch, the ideal arm's intervals, marked approximate (SRS arms only).
@@ -1252,7 +1239,7 @@ class NearIK:
                 total = float(x[a] + sense * x[b])
                 ya = family_member(lo, hi, ref, wv, a, b, sense, total)
                 if not math.isnan(ya):  # (none within both ranges: x's own split, clipped)
-                    y[a], y[b] = ya, _into(sense * (total - ya), lo[b], hi[b], ref[b])
+                    y[a], y[b] = ya, family._into(sense * (total - ya), lo[b], hi[b])
             seeds.append((_dist(y, ref, w), y, F))
         seeds.sort(key=lambda c: c[0])
         out: list[np.ndarray] = []
