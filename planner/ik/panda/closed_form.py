@@ -83,6 +83,7 @@ __all__ = [
     "CONTINUUM",
     "ELBOW_CONTINUUM",
     "PLANE_TOL",
+    "plane_margin",
     "joint_margins",
     "elbow_g",
     "free_plane_rows",
@@ -160,6 +161,17 @@ def _dot(a, b):
     return (a * b).sum(axis=-1)
 
 
+def plane_margin(cpsi: np.ndarray, den: np.ndarray) -> np.ndarray:
+    """Return 1 − |cos ψ| + PLANE_TOL / |den| (step 4): ≥ 0 where an arm plane exists.
+
+    ``cpsi`` = cos ψ = −w4y (Ŵ·z6) / den, ``den`` = w4x |h| [m] (same shapes). The one
+    definition of the plane's margin, for :func:`branches` and the q7 scan's ψ events
+    (:func:`planner.ik.panda.intervals.psi_events`).
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return 1.0 - np.abs(cpsi) + PLANE_TOL / np.abs(den)
+
+
 def branches(p: PandaParams, R7: np.ndarray, P7: np.ndarray, q7) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """All eight branches at each q7 (module docstring), reach clamped.
 
@@ -207,7 +219,7 @@ def branches(p: PandaParams, R7: np.ndarray, P7: np.ndarray, q7) -> tuple[np.nda
     with np.errstate(divide="ignore", invalid="ignore"):
         e1 = h / hn
         cpsi = -w4y * _dot(Wh, z6)[:, None] / (w4x * hn)  # (n, 2)
-        m_psi = np.where(np.isfinite(cpsi), 1.0 - np.abs(cpsi) + PLANE_TOL / np.abs(w4x * hn), -np.inf)
+        m_psi = np.where(np.isfinite(cpsi), plane_margin(cpsi, w4x * hn), -np.inf)
     e2 = _cross(Wh, e1)
     cps = _snap(np.nan_to_num(cpsi, nan=0.0))
     sps = np.sqrt(1.0 - cps * cps)

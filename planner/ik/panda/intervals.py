@@ -113,13 +113,13 @@ from planner.ik.panda.closed_form import (
     ELBOW_CONTINUUM,
     LIMIT_TOL,
     N_BRANCHES,
-    PLANE_TOL,
     REACH_TOL,
     SKIP,
     branches,
     constants,
     elbow_g,
     joint_margins,
+    plane_margin,
 )
 from planner.ik.panda.correction import corrected
 from planner.ik.panda.structure import PandaParams
@@ -402,7 +402,7 @@ def psi_events(p: PandaParams, R7, P7, t: np.ndarray, M: np.ndarray) -> np.ndarr
     def m_psi(x: np.ndarray, ie: int) -> np.ndarray:
         g = elbow_g(p, R7, P7, x, ie)[1]  # cos ψ = −g₂/g₁ (closed_form step 4)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return 1.0 - np.abs(g[:, 1] / g[:, 0]) + PLANE_TOL / np.abs(g[:, 0])
+            return plane_margin(g[:, 1] / g[:, 0], g[:, 0])
 
     for ie in range(2):
         live = np.asarray((M[:, 4 * ie : 4 * ie + 4] >= -SKIP).any(axis=1), dtype=bool)
