@@ -913,22 +913,25 @@ def _off_the_limits(arm, T: np.ndarray, q_seed: np.ndarray, q: np.ndarray) -> np
 
     if _keeps(arm, q, _IK_MARGIN) or np.any(arm.upper - arm.lower <= 2.0 * _IK_MARGIN):
         return q
-    solver = closed_form_of(arm)
-    for closed in (True, False):
-        if closed and solver is None:
-            continue
+
+    def kept(ik) -> np.ndarray | None:
+        """ik()'s answer where it keeps the margin (None where it does not, or raises)."""
         try:
-            if closed:
-                kept = solver.nearest(T, q_seed, margin=_IK_MARGIN)
-            else:
-                inner = arm.with_limits(lower=arm.lower + _IK_MARGIN, upper=arm.upper - _IK_MARGIN)
-                kept = solve_numeric(inner, T, q_seed, closed_form=False)
+            x = np.asarray(ik(), dtype=float)
         except PlannerError:
-            continue
-        kept = np.asarray(kept, dtype=float)
-        if _keeps(arm, kept, (1.0 - 1e-9) * _IK_MARGIN):
-            return kept
-    return q
+            return None
+        return x if _keeps(arm, x, (1.0 - 1e-9) * _IK_MARGIN) else None
+
+    solver = closed_form_of(arm)
+    x = None if solver is None else kept(lambda: solver.nearest(T, q_seed, margin=_IK_MARGIN))
+    if x is None:  # the numeric IK on the arm with the shrunk limits
+        inside = (arm.lower + _IK_MARGIN, arm.upper - _IK_MARGIN)
+        x = kept(
+            lambda: solve_numeric(
+                arm.with_limits(lower=inside[0], upper=inside[1]), T, q_seed, closed_form=False
+            )
+        )
+    return q if x is None else x
 
 
 def _keeps(arm, q: np.ndarray, margin: float) -> bool:
