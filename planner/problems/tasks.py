@@ -390,10 +390,6 @@ def optimal(problem: Problem, task: Task, **options) -> Trajectory:
     while k < len(grids):
         K = grids[k]
         k += 1
-        if failed and bounds is None:
-            bounds = segment_bounds(problem, task) or []
-            grids[k - 1 :] = _ordered(bounds, task.duration, grids[k - 1 :], finest=grids[-1])
-            K = grids[k - 1]
         try:
             traj = min_jerk(
                 problem.arm,
@@ -408,9 +404,9 @@ def optimal(problem: Problem, task: Task, **options) -> Trajectory:
             )
         except (InfeasibleProblem, NotConverged) as exc:
             failed.append((K, exc))
-            if k == len(grids) and bounds is None:  # the only grid: its bounds decide a finer one
+            if bounds is None:  # the first failure: the bounds order the grids left
                 bounds = segment_bounds(problem, task) or []
-                grids.extend(_ordered(bounds, task.duration, [], finest=K))
+                grids[k:] = _ordered(bounds, task.duration, grids[k:], finest=grids[-1])
             continue
         traj.info["knots_tried"] = [K for K, _ in failed] + [K]
         return traj
@@ -429,10 +425,12 @@ def _fits(bounds: list, duration: float, knots: int) -> bool:
 
     The slack of a segment is d − τ (:func:`_finer_grid`); False without bounds.
     """
-    if not bounds:
-        return False
-    slack = min(b.duration - b.bound - b.allowance for b in bounds)
-    return 2.0 * duration / (knots - 1) <= slack
+    return bool(bounds) and 2.0 * duration / (knots - 1) <= _slack(bounds)
+
+
+def _slack(bounds: list) -> float:
+    """Return the least slack d − τ [s] of the segments (d the duration, τ the bound plus its allowance)."""
+    return min(b.duration - b.bound - b.allowance for b in bounds)
 
 
 def _ordered(bounds: list, duration: float, grids: list[int], *, finest: int) -> list[int]:
@@ -466,7 +464,7 @@ def _finer_grid(bounds: list, duration: float, knots: int) -> int | None:
     """
     if not bounds or any(b.bound > b.duration for b in bounds):
         return None
-    slack = min(b.duration - b.bound - b.allowance for b in bounds)
+    slack = _slack(bounds)
     K = knots
     for _ in range(EXTRA_REFINEMENTS):
         if 2.0 * duration / (K - 1) <= slack or 2 * K - 1 > _checks.MAX_KNOTS:
