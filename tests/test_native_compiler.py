@@ -50,6 +50,14 @@ def alive(pid: int) -> bool:
         return False
 
 
+def ends(pid: int, within: float = 5.0) -> bool:
+    """Whether ``pid`` has ended (:func:`alive`) within ``within`` seconds: a signal takes effect later."""
+    end = time.monotonic() + within
+    while alive(pid) and time.monotonic() < end:
+        time.sleep(0.02)
+    return not alive(pid)
+
+
 def wait_pid(pidfile, deadline: float = 10.0) -> int:
     end = time.monotonic() + deadline
     while not (pidfile.exists() and pidfile.read_text().strip()):
@@ -73,11 +81,7 @@ def test_an_interrupt_during_the_build_ends_the_compilers_children(tmp_path, mon
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0.0)
         signal.signal(signal.SIGALRM, previous)
-    pid = wait_pid(pidfile)
-    end = time.monotonic() + 5.0
-    while alive(pid) and time.monotonic() < end:
-        time.sleep(0.02)
-    assert not alive(pid), "the compiler's child outlived the interrupted build"
+    assert ends(wait_pid(pidfile)), "the compiler's child outlived the interrupted build"
     assert not [f for f in os.listdir(tmp_path / "cache") if f.endswith(".so")]
 
 
@@ -85,4 +89,4 @@ def test_an_interrupt_during_the_build_ends_the_compilers_children(tmp_path, mon
 def test_a_failing_compiler_gives_none(tmp_path, monkeypatch):
     source, pidfile = fake_compiler(tmp_path, monkeypatch, tail="kill $!; exit 3")
     assert _native.compile_library(source, "k", flags="-O1 -shared -fPIC") is None
-    assert not alive(wait_pid(pidfile))
+    assert ends(wait_pid(pidfile)), "the compiler's child outlived the failed build"
