@@ -108,6 +108,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from planner.ik.interval_sets import merge_intervals
 from planner.ik.panda.closed_form import (
     CONTINUUM,
     ELBOW_CONTINUUM,
@@ -128,7 +129,6 @@ __all__ = [
     "Scan",
     "scan",
     "margin",
-    "merge_intervals",
     "N_GRID",
     "SKIP",
     "reach_events",
@@ -683,14 +683,3 @@ def scan(p: PandaParams, R7: np.ndarray, P7: np.ndarray, *, window=None, n_grid:
     ch = chosen(p, R7, P7, t)
     passed = bool(np.any(live[:-1] & live[1:] & (ch[:-1] | ch[1:])))
     return Scan(t, q, ok, per, evaluations() - start, passed)
-
-
-def merge_intervals(ivs) -> list[tuple[float, float]]:
-    """Sorted union of intervals [(lo, hi), ...]."""
-    out: list[list[float]] = []
-    for lo, hi in sorted(ivs):
-        if out and lo <= out[-1][1]:
-            out[-1][1] = max(out[-1][1], hi)
-        else:
-            out.append([lo, hi])
-    return [(a, b) for a, b in out]

@@ -25,6 +25,7 @@ from planner._checks import (
     check_number,
 )
 from planner.errors import InvalidInput, Unreachable
+from planner.ik.interval_sets import merge_intervals
 from planner.ik.panda import native
 from planner.ik.panda.closed_form import (
     _FREE_GRID,
@@ -43,7 +44,7 @@ from planner.ik.panda.closed_form import (
     split_shoulders,
 )
 from planner.ik.panda.continuum import ContinuumRefiner
-from planner.ik.panda.intervals import N_GRID, Scan, evaluate, merge_intervals, scan
+from planner.ik.panda.intervals import N_GRID, Scan, evaluate, scan
 from planner.ik.panda.structure import PandaParams, describe, recognize
 from planner.ik.verification import verified_rows
 
