@@ -479,6 +479,26 @@ ROBOT_ROWS = [
         call_of(
             Arg(st.sampled_from(URDF_PATHS[:1]), st.sampled_from(URDF_PATHS[1:])),
             tip=Arg(st.sampled_from(URDF_TIPS[:4]), st.sampled_from(URDF_TIPS[4:])),
+            base=Arg(st.sampled_from([None, "base", "l1"]), st.sampled_from(URDF_TIPS + ["l1\x00", 2.5])),
+            locked=Arg(
+                st.sampled_from([None, {}]),
+                st.sampled_from(
+                    [
+                        {"j1": 0.5},
+                        {"j2": NAN},
+                        {"j3": 1e300},
+                        {"fix": 0.0},
+                        {"": 1.0},
+                        {7: 1.0},
+                        [("j1", 0.5)],
+                        {"j1": "x"},
+                        {"j1": None},
+                        {"j" * 10000: 1.0},
+                        "j1",
+                        3.0,
+                    ]
+                ),
+            ),
             continuous_range=Arg(
                 st.sampled_from([(-np.pi, np.pi), (-7.0, 7.0), np.array([-4.0, 4.0])]),
                 st.one_of(

@@ -19,8 +19,9 @@ What is read
   the URDF does not have is refused (a typo would silently enable or disable a pair).
 * **Spherized URDF** (``spheres=``): the ``<collision><sphere>`` elements of each link, centred
   at their origin, the link frame being the URDF's. Every link with spheres must be a link of
-  the URDF with collision geometry, placed identically (compared at the zero configuration);
-  anything else is refused. A body the file gives no sphere gets fitted ones.
+  the URDF with collision geometry, placed identically (compared at the zero configuration, the
+  joints the arm locks at their values); anything else is refused. A body the file gives no
+  sphere gets fitted ones.
 
 Where each body is
 ------------------
@@ -487,8 +488,29 @@ def read_sphere_model(path, links) -> dict[str, np.ndarray]:
     return out
 
 
-def _check_sphere_placements(spheres_path: str, links: list[str], model) -> None:
-    """Refuse a spherized URDF whose links sit elsewhere than in ``model`` at q = 0."""
+def locked_configuration(model, values) -> np.ndarray:
+    """Return Pinocchio's neutral configuration of ``model`` with the joints ``values`` names set.
+
+    ``values``: joint name → q [rad or m] of 1-DoF joints; a continuous joint (two
+    coordinates) is set to (cos q, sin q). Names ``model`` does not have are left out.
+    """
+    import pinocchio as pin
+
+    q = pin.neutral(model)
+    for name, value in values.items():
+        if not model.existJointName(name):
+            continue
+        joint = model.joints[model.getJointId(name)]
+        i = joint.idx_q
+        q[i : i + joint.nq] = (np.cos(value), np.sin(value)) if joint.nq == 2 else value
+    return q
+
+
+def _check_sphere_placements(spheres_path: str, links: list[str], model, locked) -> None:
+    """Refuse a spherized URDF whose links sit elsewhere than in ``model`` at q = 0.
+
+    The spherized URDF's joints that the arm locks (``locked``: name → value) are set alike.
+    """
     import pinocchio as pin
 
     try:
@@ -498,7 +520,7 @@ def _check_sphere_placements(spheres_path: str, links: list[str], model) -> None
         raise InvalidInput(f"spherized URDF {spheres_path}: cannot be parsed ({exc})") from None
     data, odata = model.createData(), other.createData()
     pin.framesForwardKinematics(model, data, np.zeros(model.nq))
-    pin.framesForwardKinematics(other, odata, pin.neutral(other))
+    pin.framesForwardKinematics(other, odata, locked_configuration(other, locked))
     for name in links:
         if not other.existFrame(name, pin.FrameType.BODY):
             raise InvalidInput(f"spherized URDF {spheres_path}: link {name!r} has no frame")
@@ -506,12 +528,14 @@ def _check_sphere_placements(spheres_path: str, links: list[str], model) -> None
         b = odata.oMf[other.getFrameId(name, pin.FrameType.BODY)].homogeneous
         if np.max(np.abs(a - b)) > 1e-6:
             raise InvalidInput(
-                f"spherized URDF {spheres_path}: link {name!r} is not where the URDF puts it "
-                "(at the zero configuration): the files describe different arms"
+                f"spherized URDF {spheres_path}: link {name!r} is not where the URDF puts it (at the "
+                "zero configuration, locked joints at their values): the files describe different arms"
             )
 
 
-def load_geometry(model, urdf, *, srdf=None, spheres=None, proxy: bool = True) -> ArmGeometry | None:
+def load_geometry(
+    model, urdf, *, srdf=None, spheres=None, locked=None, proxy: bool = True
+) -> ArmGeometry | None:
     """Read the collision geometry of the arm whose Pinocchio ``model`` was built from ``urdf``.
 
     Parameters
@@ -525,6 +549,9 @@ def load_geometry(model, urdf, *, srdf=None, spheres=None, proxy: bool = True) -
     spheres : str or os.PathLike, optional
         A spherized URDF whose spheres seed the proxy (checked and grown until they contain the
         shapes, see :func:`planner.collision.proxy.fit_proxy`).
+    locked : mapping of str to float, optional
+        The values of the joints the model locks, by name, where not zero
+        (:func:`planner.robots.from_urdf`'s ``locked``): the spherized URDF is compared at them.
     proxy : bool
         Build the sphere proxy (default); False leaves ``ArmGeometry.proxy`` None.
 
@@ -547,7 +574,7 @@ def load_geometry(model, urdf, *, srdf=None, spheres=None, proxy: bool = True) -
             raise InvalidInput(
                 f"spherized URDF {spheres}: links {missing} have spheres but no collision geometry in {urdf}"
             )
-        _check_sphere_placements(str(spheres), list(sphere_rows), model)
+        _check_sphere_placements(str(spheres), list(sphere_rows), model, locked or {})
     if not per_link:
         return None
     bodies = []
@@ -593,20 +620,24 @@ class GeometrySource:
         SHA-256 of its content when the arm was built: a URDF changed since is refused.
     srdf, spheres : str or None
         The SRDF and the spherized URDF (absolute paths), if any.
+    locked : tuple of (str, float)
+        The locked joints' values where not zero (:func:`load_geometry`'s ``locked``).
     """
 
     urdf: str
     digest: str
     srdf: str | None = None
     spheres: str | None = None
+    locked: tuple[tuple[str, float], ...] = ()
 
     @classmethod
-    def of(cls, urdf, *, srdf=None, spheres=None) -> GeometrySource:
-        """Record the files (made absolute) and the URDF's digest."""
+    def of(cls, urdf, *, srdf=None, spheres=None, locked=None) -> GeometrySource:
+        """Record the files (made absolute), the URDF's digest and the locked joints' values."""
         urdf = os.path.abspath(as_path(urdf, "urdf"))
         srdf = None if srdf is None else os.path.abspath(as_path(srdf, "srdf"))
         spheres = None if spheres is None else os.path.abspath(as_path(spheres, "spheres"))
-        return cls(urdf, file_sha256(urdf), srdf, spheres)
+        values = tuple(sorted((str(k), float(v)) for k, v in (locked or {}).items()))
+        return cls(urdf, file_sha256(urdf), srdf, spheres, values)
 
     def load(self, model) -> ArmGeometry | None:
         """Read the geometry for the arm's Pinocchio ``model`` (see :func:`load_geometry`)."""
@@ -614,4 +645,4 @@ class GeometrySource:
             raise InvalidInput(
                 f"URDF {self.urdf} is missing or has changed since the arm was loaded: load the arm again"
             )
-        return load_geometry(model, self.urdf, srdf=self.srdf, spheres=self.spheres)
+        return load_geometry(model, self.urdf, srdf=self.srdf, spheres=self.spheres, locked=dict(self.locked))

@@ -22,12 +22,22 @@ import numpy as np
 
 from planner import _checks
 from planner.errors import InvalidInput
-from planner.problems.files import _angles, _limit, _read_toml, _scene, _Table, _target
+from planner.problems.files import (
+    CHAIN_KEYS,
+    _angles,
+    _limit,
+    _read_toml,
+    _scene,
+    _Table,
+    _target,
+    chain_options,
+    urdf_arm,
+)
 
 __all__ = ["PlanProblem", "load_plan", "is_plan_problem"]
 
 _ROOT = {"name", "description", "robot", "start", "goal", "limits", "plan", "scene"}
-_ROBOT = {"kind", "file", "tip", "srdf", "spheres"}
+_ROBOT = {"kind", "file", "tip", "srdf", "spheres", *CHAIN_KEYS}
 
 
 @dataclass(frozen=True)
@@ -67,16 +77,15 @@ def _file(table: _Table, key: str, *, required: bool) -> str | None:
 
 
 def _robot(table: _Table):
-    from planner import robots
-
     table.string("kind", required=True, choices=("urdf",))
     urdf = _file(table, "file", required=True)
     tip = table.string("tip", required=True)
     srdf = _file(table, "srdf", required=False)
     spheres = _file(table, "spheres", required=False)
+    chain = chain_options(table)
     table.done(_ROBOT)
+    arm = urdf_arm(table, urdf, tip, chain, srdf=srdf, spheres=spheres)
     try:
-        arm = robots.from_urdf(urdf, tip=tip, srdf=srdf, spheres=spheres)
         if arm.geometry is None:
             raise InvalidInput(f"{urdf}: no link has collision geometry: nothing to plan around")
     except InvalidInput as exc:

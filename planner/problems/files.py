@@ -449,6 +449,38 @@ def _beside(table: _Table, key: str, package: str | None, where: str) -> tuple[s
     return name, path
 
 
+#: The [robot] keys of a URDF arm that choose its joints: ``base`` (the frame it starts from)
+#: and ``locked`` (a table: joint name → value [rad or m] of joints off the chain or before it).
+CHAIN_KEYS = ("base", "locked")
+
+
+def chain_options(table: _Table) -> dict:
+    """Return the [robot] table's ``base`` and ``locked`` (joint name → number) where given."""
+    out: dict = {}
+    base = table.string("base", None)
+    if base is not None:
+        out["base"] = base
+    locked = table.table("locked")
+    if locked is not None:
+        out["locked"] = {name: locked.number(name) for name in locked.data}
+    return out
+
+
+def urdf_arm(table: _Table, urdf, tip, chain: dict, **files):
+    """Return :func:`planner.robots.from_urdf` of the table's URDF with ``chain`` (:func:`chain_options`).
+
+    ``files``: ``srdf``, ``spheres`` (paths). A refusal fails the key it is about.
+    """
+    from planner import robots
+
+    try:
+        return robots.from_urdf(urdf, tip=tip, **chain, **files)
+    except InvalidInput as exc:
+        text = str(exc)
+        key = "locked" if text.startswith("locked") else "base" if text.startswith("base frame") else "file"
+        table.fail(table.dotted(key), "", reason=text)
+
+
 def _robot(table: _Table):
     from planner import robots
 
@@ -470,13 +502,12 @@ def _robot(table: _Table):
         if params is not None:
             table.fail(params.key, "", reason="a URDF arm takes no params (edit the URDF)")
         extra = {key: _beside(table, key, package, where) for key in ("srdf", "spheres")}
-        table.done({"kind", "file", "tip", "package", "srdf", "spheres"})
-        try:
-            arm = robots.from_urdf(urdf, tip=tip, **{k: v[1] for k, v in extra.items() if v})
-        except InvalidInput as exc:
-            table.fail(table.dotted("file"), "", reason=str(exc))
+        chain = chain_options(table)
+        table.done({"kind", "file", "tip", "package", "srdf", "spheres", *CHAIN_KEYS})
+        arm = urdf_arm(table, urdf, tip, chain, **{k: v[1] for k, v in extra.items() if v})
         record = {"kind": kind, "file": file, "tip": tip, **({"package": package} if package else {})}
         record.update({k: v[0] for k, v in extra.items() if v})
+        record.update(chain)
         return arm, record
     table.done({"kind", "params"})
     factory = getattr(robots, kind)

@@ -18,13 +18,14 @@ so it is read (and checked) at once.
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 
 import numpy as np
 import pinocchio as pin
 
-from planner._checks import MAX_MAGNITUDE, as_label, as_path, as_vector, file_problem
+from planner._checks import MAX_MAGNITUDE, as_label, as_path, as_vector, check_number, file_problem
 from planner._silence import silenced
-from planner.collision.geometry import GeometrySource
+from planner.collision.geometry import GeometrySource, locked_configuration
 from planner.errors import InvalidInput
 from planner.robots.arm import Arm
 
@@ -113,10 +114,22 @@ def _check_range(continuous_range) -> tuple[float, float]:
     return lo, hi
 
 
-def from_urdf(path, *, tip: str, srdf=None, spheres=None, continuous_range=CONTINUOUS_RANGE) -> Arm:
-    """Load the chain from the URDF root to frame ``tip``; joint limits from the URDF.
+def from_urdf(
+    path,
+    *,
+    tip: str,
+    base: str | None = None,
+    locked=None,
+    srdf=None,
+    spheres=None,
+    continuous_range=CONTINUOUS_RANGE,
+) -> Arm:
+    """Load the chain from the URDF root (or frame ``base``) to frame ``tip``; joint limits from the URDF.
 
-    Joints not on the path to ``tip`` are locked at zero (``pin.buildReducedModel``).
+    Joints not on the path to ``tip``, and with ``base`` the joints from the root to it, are
+    locked (``pin.buildReducedModel``): at the value ``locked`` gives them, else at zero. Hand
+    poses stay in the URDF root's frame (the locked joints' motion is folded into the first
+    arm joint's placement), as MoveIt's planning frame is the model's root.
     Position limits come from the URDF's ``<limit lower upper>``, the arm's ``v_max`` from
     its ``velocity`` attributes (None when a joint on the chain has none, or 0).
 
@@ -126,6 +139,15 @@ def from_urdf(path, *, tip: str, srdf=None, spheres=None, continuous_range=CONTI
         The URDF file.
     tip : str
         Name of the frame (link or joint) whose pose is the hand pose.
+    base : str, optional
+        Name of a frame on the path from the root to ``tip`` where the arm starts: the joints
+        up to it (e.g. a mobile base's or a torso's: PR2's ``torso_lift_link``, TIAGo's
+        ``torso_lift_link``) are locked, as a MoveIt planning group's chain from its
+        ``base_link`` does. Default: the root (every joint on the path is an arm joint).
+    locked : mapping of str to float, optional
+        Values [rad or m] of locked joints by URDF joint name (joints off the chain, or before
+        ``base``); each within its URDF limits. A continuous joint takes its angle. Locked
+        joints not named stay at zero.
     srdf : str or os.PathLike, optional
         The arm's SRDF: its ``disable_collisions`` pairs are never checked.
     spheres : str or os.PathLike, optional
@@ -140,7 +162,9 @@ def from_urdf(path, *, tip: str, srdf=None, spheres=None, continuous_range=CONTI
     Raises
     ------
     InvalidInput
-        Missing or malformed file, unknown tip frame, a tip without a joint before it,
+        Missing or malformed file, unknown tip or base frame, a base not on the path to the
+        tip, a tip without a joint after the base, a ``locked`` name that is not a locked
+        1-DoF joint or a value outside its limits,
         a joint without finite limits, a bad ``continuous_range``, a joint type an
         :class:`Arm` does not support; with ``srdf`` or ``spheres``, anything
         :func:`planner.collision.geometry.load_geometry` refuses (missing meshes, malformed
@@ -168,21 +192,81 @@ def from_urdf(path, *, tip: str, srdf=None, spheres=None, continuous_range=CONTI
             f"tip frame {tip!r} of {path} is fixed to the root: there is no joint between the "
             "base and it; choose a frame after the arm's joints"
         )
-    support = set(model.supports[tip_joint])
-    locked = [j for j in range(1, model.njoints) if j not in support]
-    if locked:
-        model = pin.buildReducedModel(model, locked, pin.neutral(model))
+    upstream = _upstream(model, base, tip, tip_joint, path)
+    support = set(model.supports[tip_joint]) - upstream
+    fixed = [j for j in range(1, model.njoints) if j not in support]
+    values = _locked_values(model, fixed, locked, path)
+    if fixed:
+        model = pin.buildReducedModel(model, fixed, locked_configuration(model, values))
     if any(_bounded_joint(model.joints[j]) is not None for j in range(1, model.njoints)):
         model = _with_bounded_revolutes(model, lo, hi)
     lower, upper = model.lowerPositionLimit, model.upperPositionLimit
     if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
         raise InvalidInput(f"{path}: every joint on the chain to {tip!r} needs finite limits lower < upper")
     name = model.name if model.name and model.name.isprintable() else os.path.basename(path)
-    source = GeometrySource.of(path, srdf=srdf, spheres=spheres)
+    source = GeometrySource.of(path, srdf=srdf, spheres=spheres, locked=values)
     arm = Arm(model, tip, name=name[:256] or "urdf", v_max=_velocity_limits(model), geometry=source)
     if srdf is not None or spheres is not None:
         arm.geometry  # noqa: B018 - read now: the files were given to be used, so check them now
     return arm
+
+
+def _upstream(model: pin.Model, base: str | None, tip: str, tip_joint: int, path) -> set[int]:
+    """Return the joints from the root to frame ``base`` (its parent joint included): locked."""
+    if base is None:
+        return set()
+    base = as_label(base, "base")
+    if not model.existFrame(base):
+        names = sorted({f.name for f in model.frames if f.name != "universe"})
+        raise InvalidInput(f"base frame {base!r} not found in {path}; frames: {names}")
+    base_joint = model.frames[model.getFrameId(base)].parentJoint
+    if base_joint not in model.supports[tip_joint]:
+        raise InvalidInput(
+            f"base frame {base!r} of {path} is not on the path from the root to the tip {tip!r}: "
+            "choose a link between them"
+        )
+    if base_joint == tip_joint:
+        raise InvalidInput(
+            f"base frame {base!r} of {path} moves with the tip {tip!r}: there is no joint between "
+            "them; choose a link before the arm's first joint"
+        )
+    return set(model.supports[base_joint]) - {0}
+
+
+def _locked_values(model: pin.Model, fixed: list[int], locked, path) -> dict[str, float]:
+    """Return ``locked`` checked: names of 1-DoF joints of ``fixed`` → values within their limits.
+
+    A continuous joint (two coordinates in the URDF's model, (cos q, sin q)) takes any angle.
+    """
+    if locked is None:
+        return {}
+    if not isinstance(locked, Mapping):
+        raise InvalidInput(f"locked must map joint names to values, got {type(locked).__name__}")
+    names = {model.names[j]: j for j in fixed}
+    if len(locked) > len(names):
+        raise InvalidInput(f"locked names {len(locked)} joints; {path} locks {len(names)}: {sorted(names)}")
+    out = {}
+    for name, value in locked.items():
+        name = as_label(name, "a locked joint's name")
+        if name not in names:
+            what = "an arm joint" if model.existJointName(name) else "not a joint of the URDF"
+            raise InvalidInput(f"locked joint {name!r} of {path} is {what}; locked joints: {sorted(names)}")
+        value = check_number(value, f"locked[{name!r}]", min=-MAX_MAGNITUDE, max=MAX_MAGNITUDE)
+        joint = model.joints[names[name]]
+        if joint.nq == 2 and _bounded_joint(joint) is not None:
+            out[name] = value
+            continue
+        if joint.nq != 1:
+            raise InvalidInput(
+                f"locked joint {name!r} of {path} has {joint.nq} coordinates: give only 1-DoF joints"
+            )
+        lo, hi = model.lowerPositionLimit[joint.idx_q], model.upperPositionLimit[joint.idx_q]
+        if not lo <= value <= hi:
+            raise InvalidInput(
+                f"locked[{name!r}] = {value:g} is outside the joint's limits [{lo:g}, {hi:g}] in {path}"
+            )
+        out[name] = value
+    return out
 
 
 def _velocity_limits(model: pin.Model) -> np.ndarray | None:
