@@ -111,12 +111,17 @@ ROW_TOL = 1e-11
 #: the benchmark's runs end with steps of ~1e-4 and ~1e-6, each a Hessian less.
 REUSE_STEP = 1e-3
 #: Steps before the run is declined (the benchmark's hand cases take 8–10 at w = 1e-2; ARMAR
-#: through 5 configurations at w = 1e-4: 10–15).
-MAX_ITER = 40
+#: through 5 configurations at w = 1e-4: 10–15; through 5 hand positions at w = 1e-4: 13–35,
+#: and on held-out random via sets of the Panda, the iiwa 14 and ARMAR up to 69).
+MAX_ITER = 150
 #: Gauss–Newton steps (where no ρ made H + ρAᵀA positive definite) before the run is
-#: declined (the benchmark's hand cases take 1–2 at w = 1e-2; through hand positions at
-#: w = 1e-4 a run took 30 and reached an optimum beyond the joint limits).
-MAX_GAUSS_NEWTON = 30
+#: declined (the benchmark's hand cases take 1–2 at w = 1e-2). Through hand positions at
+#: w = 1e-4 the walk along the self-motion is mostly Gauss–Newton steps: on 30 held-out
+#: random via sets (benchmarks/via_heldout.py: the Panda, the iiwa 14 and ARMAR, given and
+#: free times) 30 declined 11 runs, whose whole NLP then took 0.5–23 s of IPOPT; 6 of them
+#: converge within 120 (35–55 Gauss–Newton steps, 0.2–0.4 s at load 6), and the 5 that
+#: take more do not converge within 120 either (they cost up to ~1 s more before IPOPT).
+MAX_GAUSS_NEWTON = 120
 #: [m²/rad²] The least joint weight w Newton's run takes: below it the hand cost is so flat
 #: along the self-motion that the run, from the joint-cost optimum, reached a local optimum
 #: above the whole NLP's (w = 1e-5: 2 of 16 cases, by 0.7 % and 2.8e-5 relative; from 1e-4
@@ -1308,10 +1313,11 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
                 H_cs, H_ss = H_cs + rho * A.T @ A_s, H_ss + rho * A_s.T @ A_s
             hessian = (factor, H_cs, H_ss) if exact else None
         via = len(pb.rows)  # the via rows' groups (the active bounds' after them)
+        A_s = _time_columns(rows[:via], free_idx, pb)
         try:
-            found = _qp_step(
-                pb, C, factor, rows[:via], _time_columns(rows[:via], free_idx, pb), (H_cs, H_ss), grad
-            )
+            if m_s:
+                H_ss = _convex_in_time(factor, np.vstack([r.A for r in rows[:via]]), A_s, H_cs, H_ss)
+            found = _qp_step(pb, C, factor, rows[:via], A_s, (H_cs, H_ss), grad)
         except LinAlgError:  # dependent rows (a degenerate active set): the whole NLP's interior point
             return None
         if found is None:
@@ -1576,6 +1582,39 @@ def _qp_step(
             lam = np.delete(lam, m_via + leaving)
             kkt = work.system()
     return None
+
+
+def _convex_in_time(factor, A: np.ndarray, A_s: np.ndarray, H_cs: np.ndarray, H_ss: np.ndarray) -> np.ndarray:
+    """Return H_ss, corrected where the step's model is not convex in the free times on the rows.
+
+    The step's model ½dᵀH d + dᵀH_cs d_s + ½d_sᵀH_ss d_s (H, of ``factor``, positive definite)
+    on the via rows' linearization A d + A_s d_s = r, minimized over d at fixed d_s, has the
+    Hessian in d_s
+
+        R = H_ss − H_csᵀH⁻¹H_cs + Bᵀ(A H⁻¹Aᵀ)⁻¹B,   B = A_s − A H⁻¹H_cs,
+
+    and the step's KKT system (:class:`_Kkt`'s K) has the inertia of a convex QP (m_s positive
+    eigenvalues) exactly where R is positive definite. The times enter only through the rows,
+    whose curvature λᵀ∇²g in s is of either sign; where R = VΛVᵀ is not positive definite its
+    eigenvalues are replaced by |λ_i| (at least 1e-8 max|λ|: H_ss + V(|Λ| − Λ)Vᵀ, the
+    saddle-free step in the times), so the QP's dual active set stays valid and the step
+    descends. Seen on held-out free-time cases (iiwa 14, 5 hand positions, w = 1e-4): R with
+    2 and 5 negative eigenvalues at the first step, where the QP found the bounds in conflict
+    or the line search no decrease, and IPOPT's whole NLP then took 3–17 s. Unchanged (the same
+    array) where R is positive definite, as at every step of the benchmark's free-time runs.
+    Rows that are linearly dependent (A H⁻¹Aᵀ singular) are left to the QP.
+    """
+    X, Xs = (_solve(factor, M) for M in (A.T, H_cs))
+    B = A_s - A @ Xs
+    try:
+        R = H_ss - H_cs.T @ Xs + B.T @ np.linalg.solve(A @ X, B)
+    except LinAlgError:
+        return H_ss
+    lam, V = np.linalg.eigh(0.5 * (R + R.T))
+    floor = 1e-8 * float(np.max(np.abs(lam)))
+    if lam[0] > floor:
+        return H_ss
+    return H_ss + (V * (np.maximum(np.abs(lam), floor) - lam)) @ V.T
 
 
 def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: float, *, curved: bool = False):
