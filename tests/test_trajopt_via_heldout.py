@@ -6,11 +6,14 @@ main at 357cd70 declined:
 * free times whose curvature on the rows is negative at the first step (the iiwa 14, seed 2):
   the step's QP found its bounds in conflict (``_convex_in_time``);
 * a walk of more Gauss–Newton steps than the 30 then allowed (ARMAR, seed 2, given times; the
-  Panda, seed 3, given times): 35–55.
+  Panda, seed 3, given times): 35–55;
+* a walk of Gauss–Newton steps that were all shortened, so that the exact Hessian was never
+  tried again (the iiwa 14, seed 2, given times; the Panda, seed 2, free times: 120 steps
+  without converging); with a retry every 4th (``_EXACT_RETRY``), 20–34 steps.
 
 Truth: the answer is checked as the whole NLP's: the via points and the target reached
 (1e-9 m), the joint limits at 2001 samples, the KKT residual; and (slow) its cost against IPOPT's
-on the whole NLP (no higher, 1e-6 relative; on these three cases it is lower).
+on the whole NLP (no higher, 1e-6 relative).
 """
 
 import importlib.metadata
@@ -56,7 +59,13 @@ def held_out_arm(name: str):
     return getattr(pl.robots, name)()
 
 
-CASES = [("iiwa14", 2, "free"), ("armar7", 2, "given"), ("panda", 3, "given")]
+CASES = [
+    ("iiwa14", 2, "free"),
+    ("armar7", 2, "given"),
+    ("panda", 3, "given"),
+    ("iiwa14", 2, "given"),
+    ("panda", 2, "free"),
+]
 
 
 def _checked(arm, traj):
@@ -75,7 +84,15 @@ def test_newton_solves_the_held_out_case(name, seed, kind):
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("name", "seed", "kind"), CASES)
-def test_the_held_out_case_is_no_worse_than_the_whole_nlp(monkeypatch, name, seed, kind):
+def test_the_held_out_case_is_no_worse_than_the_whole_nlp(request, monkeypatch, name, seed, kind):
+    if (name, seed, kind) == ("panda", 2, "free"):
+        request.applymarker(
+            pytest.mark.xfail(
+                strict=True,
+                reason="Newton's run ends at a KKT point 5.8e-4 above the whole NLP's optimum (383.977 "
+                "against 383.756): another local optimum of the non-convex hand cost",
+            )
+        )
     arm = held_out_arm(name)
     q0, kwargs = via_case(arm, seed, kind)
     fast = min_jerk(arm, q0, **kwargs)

@@ -122,6 +122,12 @@ MAX_ITER = 150
 #: converge within 120 (35–55 Gauss–Newton steps, 0.2–0.4 s at load 6), and the 5 that
 #: take more do not converge within 120 either (they cost up to ~1 s more before IPOPT).
 MAX_GAUSS_NEWTON = 120
+#: After a Gauss–Newton step the line search shortened, the next is Gauss–Newton too without
+#: trying the exact Hessian, except every this many Gauss–Newton steps. Without the retry a
+#: walk whose steps were all shortened never tried it again: on held-out via sets (the iiwa 14,
+#: seeds 2 and 4, given times; the Panda, seed 2, free) 120 Gauss–Newton steps of α = ⅛ … ½
+#: did not converge; with it, 20–44 steps did. The benchmark's 12 runs keep their steps.
+_EXACT_RETRY = 4
 #: [m²/rad²] The least joint weight w Newton's run takes: below it the hand cost is so flat
 #: along the self-motion that the run, from the joint-cost optimum, reached a local optimum
 #: above the whole NLP's (w = 1e-5: 2 of 16 cases, by 0.7 % and 2.8e-5 relative; from 1e-4
@@ -1289,11 +1295,12 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
             chord = True
             g, rows, _ = pb.evaluate_rows(C, s, jacobian=True, free=free)
             factor, H_cs, H_ss = hessian
-        elif not exact and alpha_last < 1.0:
+        elif not exact and alpha_last < 1.0 and gauss_newton % _EXACT_RETRY:
             # a Gauss–Newton step the line search shortened: still far from where the
             # Lagrangian is convex on the rows, so Gauss–Newton again without trying the exact
             # Hessian (its 49 interval Hessians, ~2 ms, and the factorizations): the same steps
             # on the benchmark's hand-position cases at w = 1e-4 (seeds 0–5; one more on seed 3)
+            # (every _EXACT_RETRY-th Gauss–Newton step tries it again all the same)
             g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, free=free)
             factor = cholesky_banded(spline.band(pb.gauss_newton_blocks(Y)), lower=True, check_finite=False)
             rho, exact, hessian = 0.0, False, None
