@@ -461,9 +461,29 @@ def _export(args, term) -> tuple[int, str]:
     )
 
 
+def _view_scene(path: str):
+    """Return the Scene of ``--scene``: a MoveIt PlanningScene YAML, or a problem file's ``[scene]``.
+
+    A ``.toml`` file is a problem file (``problems/README.md``): its ``[scene]`` table, read as
+    the problem loader reads it (a ``moveit`` file relative to the problem file), so that the
+    output of ``planner run`` on a task with a scene can be viewed with that scene.
+    """
+    from planner.collision import Scene
+
+    if not path.lower().endswith(".toml"):
+        return Scene.from_moveit(path)
+    from planner.problems.files import _read_toml
+
+    data = _read_toml(path)
+    if not isinstance(data.get("scene"), dict):
+        raise ProblemFileError(
+            f"{path}: key 'scene': --scene needs a [scene] table in this problem file", path=path, key="scene"
+        )
+    return Scene.from_table(data["scene"], path=path)
+
+
 def _view(args, term) -> tuple[int, str]:
     from planner import view
-    from planner.collision import Scene
     from planner.robots import from_urdf
 
     traj = _load_trajectory(args.traj)
@@ -473,7 +493,7 @@ def _view(args, term) -> tuple[int, str]:
         raise InvalidInput(
             f"--scene {args.scene}: not a regular file (a folder, a device, a FIFO or a socket)"
         )
-    scene = None if args.scene is None else Scene.from_moveit(args.scene)
+    scene = None if args.scene is None else _view_scene(args.scene)
     page = view.write_html(
         traj, arm, args.html, scene=scene, urdf=args.robot, visual=args.visual, fps=args.fps
     )
@@ -701,7 +721,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("traj", metavar="TRAJ", help="a saved trajectory (.npz or .csv)")
     p.add_argument("--robot", required=True, metavar="URDF", help="the arm's URDF")
     p.add_argument("--tip", required=True, metavar="LINK", help="the hand frame of the URDF")
-    p.add_argument("--scene", metavar="SCENE", help="a MoveIt PlanningScene YAML to draw")
+    p.add_argument(
+        "--scene",
+        metavar="SCENE",
+        help="a MoveIt PlanningScene YAML, or a problem file (.toml) whose [scene] to draw",
+    )
     p.add_argument("--html", required=True, metavar="OUT", help="the page to write (.html)")
     p.add_argument(
         "--fps", type=_positive_float, default=60.0, help="frames per second of motion (default 60)"
