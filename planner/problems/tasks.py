@@ -61,6 +61,7 @@ too coarse for a segment so near its bound.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -68,7 +69,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from planner import _checks
-from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, SolverError
+from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, PlannerError, SolverError
 
 if TYPE_CHECKING:
     from planner.problems.files import Problem, _Table
@@ -544,21 +545,76 @@ def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | 
         return None  # plan's goal IK needs poses
     via = [Via.hand(v.value, stop=True) if v.hand_kind else Via.joint(v.value, stop=True) for v in task.via]
     scenes = [scene] * (len(via) + 1) if task.grasp is None else _grasp_scenes(arm, scene, task)
-    traj = plan(
-        arm,
-        scenes,
-        problem.q0,
-        task.target,
-        via=via,
-        v_max="arm" if problem.v_max is None else problem.v_max,
-        a_max=problem.a_max,
-        dt=problem.dt,
-    )
+    try:
+        traj = plan(
+            arm,
+            scenes,
+            problem.q0,
+            task.target,
+            via=via,
+            v_max="arm" if problem.v_max is None else problem.v_max,
+            a_max=problem.a_max,
+            dt=problem.dt,
+        )
+    except PlannerError as exc:
+        raise _named(problem, task, scenes, exc) from None
     info = dict(traj.info)
     info["via"] = [{"t": leg["end_time"]} for leg in info["legs"][:-1]]
     return Trajectory(
         traj.t, traj.q, qd=traj.qd, qdd=traj.qdd, arm=arm, info=info, extras=traj.extras, cubic=traj.cubic
     )
+
+
+#: The points of a pick-and-place in order (those of offset 0 left out) and their keys.
+_PICK_POINTS = (
+    ("the pre-grasp", "pick_place.pick"),
+    ("the grasp", "pick_place.pick"),
+    ("the lift", "pick_place.pick"),
+    ("the pre-place", "pick_place.place"),
+    ("the release", "pick_place.place"),
+)
+
+
+def _point_names(task: Task) -> list[tuple[str, str]]:
+    """Return (what, key) of each via point of ``task`` and of its target, in the motion's order."""
+    if task.kind != "pick_place":
+        return [(f"via point {i}", f"via[{i}]") for i in range(len(task.via))] + [("the target", "target")]
+    grasp = task.grasp
+    assert grasp is not None  # a pick-and-place has one
+    times = [v.t for v in task.via]
+    pick, place = times.index(grasp.t_pick), times.index(grasp.t_place)
+    approach = pick == 1  # the pre-grasp before the grasp, the pre-place before the release
+    lift = place - pick - 1 - approach == 1
+    chosen = [_PICK_POINTS[i] for i, kept in enumerate((approach, True, lift, approach, True)) if kept]
+    return [(f"{what} (via point {i})", key) for i, (what, key) in enumerate(chosen)] + [
+        ("the final retreat", "pick_place.place")
+    ]
+
+
+def _named(problem: Problem, task: Task, scenes: list, exc: PlannerError) -> PlannerError:
+    """Return ``exc`` of :func:`planner.plan` with the file, the row and, where it is one, the point named.
+
+    A hand pose whose inverse-kinematics solutions (within the limits) are all in collision on
+    its leg's model (the point's own scene: the grasped object held, left, or in the scene) is
+    named with its key; any other failure is the planned row's.
+    """
+    from planner.collision.model import CollisionModel
+    from planner.errors import Unreachable
+    from planner.planning.goals import goal_configurations
+
+    points = _point_names(task)
+    targets = [v.value for v in task.via] + [task.target]
+    for (what, key), target, scene in zip(points, targets, scenes, strict=True):
+        if target.shape != (4, 4):
+            continue
+        model = scene if isinstance(scene, CollisionModel) else CollisionModel(problem.arm, scene)
+        try:
+            goal_configurations(model, problem.q0, target)
+        except Unreachable as why:
+            return Unreachable(f"{problem.path}: key '{key}': the planned row ([scene]): {what}: {why}")
+    named = copy.copy(exc)  # its class and attributes (status, solver), the message prefixed
+    named.args = (f"{problem.path}: the planned row ([scene]): {exc}",)
+    return named
 
 
 def _grasp_scenes(arm, scene, task: Task) -> list:
