@@ -9,6 +9,8 @@ planned row's leg ends; the problem's points re-derived here from the file's pos
 
 from __future__ import annotations
 
+import dataclasses
+import shutil
 import textwrap
 from pathlib import Path
 
@@ -108,3 +110,205 @@ def test_the_points_are_named_by_their_poses(tmp_path, armar, approach, retreat)
         label = what.split(" (via point")[0]
         np.testing.assert_allclose(T[:3, 3], truth[label][0], atol=1e-12)
         assert key == truth[label][1]
+
+
+def _mbm_pick_place(folder: Path, arm, scenario: str, index: int, turn_deg: float) -> Path:
+    """A pick-and-place problem on MBM ``scenario`` scene ``index``, its file naming the MoveIt scene.
+
+    The pick pose is the hand pose of the request's goal configuration (a grasp of ``Can1``);
+    the place pose is it turned by ``turn_deg`` about the base's z axis.
+    """
+    from planner.planning.mbm import read_request
+
+    where = MBM / f"{scenario}_panda"
+    names = [f"panda_joint{i}" for i in range(1, 8)]
+    q0, goal = read_request(str(where / f"request{index:04d}.yaml"), names, arm.lower, arm.upper)
+    pick = arm.fk(goal)
+    c, s = np.cos(np.radians(turn_deg)), np.sin(np.radians(turn_deg))
+    turn = np.eye(4)
+    turn[:2, :2] = [[c, -s], [s, c]]
+    shutil.copy(where / f"scene{index:04d}.yaml", folder / "scene.yaml")
+    path = folder / f"{scenario}_{index}.toml"
+    path.write_text(
+        textwrap.dedent(
+            f"""\
+            [robot]
+            kind = "urdf"
+            package = "example-robot-data"
+            file = "panda_description/urdf/panda.urdf"
+            srdf = "panda_description/srdf/panda.srdf"
+            tip = "panda_hand"
+            [start]
+            q = [{", ".join(f"{x:.17g}" for x in q0)}]
+            [pick_place]
+            durations = [4.0, 4.0, 2.0]
+            approach = 0.1
+            axis = "z"
+            object = "Can1"
+            [pick_place.pick]
+            pose = {_rows(pick)}
+            [pick_place.place]
+            pose = {_rows(turn @ pick)}
+            [optimizer]
+            knots = 20
+            cost = "joint"
+            [scene]
+            moveit = "scene.yaml"
+            """
+        )
+    )
+    return path
+
+
+def _collision_free(problem, traj) -> None:
+    """Every leg of the planned row free on the independent check (test_problems_pick's phases)."""
+    from test_problems_pick import _joint_frame, _Phase
+
+    g, legs = problem.task.grasp, traj.result.legs
+    times = [v.t for v in problem.task.via]
+    pick, place = times.index(g.t_pick), times.index(g.t_place)
+    q = traj.at(np.array([leg["end_time"] for leg in legs]))[0]
+    others = [(o.name, o.shapes) for o in problem.scene.objects if o.name != g.name]
+    can = problem.scene[g.name].shapes
+    grip = np.linalg.inv(_joint_frame(problem, q[pick]))
+    held = [(s, grip @ s.pose) for s in can]
+    left = [dataclasses.replace(s, pose=_joint_frame(problem, q[place]) @ M) for s, M in held]
+    phases = {
+        "reach": _Phase(problem, [*others, (g.name, can)]),
+        "grasp": _Phase(problem, [*others, (g.name, can)], skip={g.name}),
+        "carry": _Phase(problem, others, held=held),
+        "release": _Phase(problem, [*others, (g.name, left)], skip={g.name}),
+    }
+    for i, leg in enumerate(legs):
+        kind = "reach" if i < pick else "grasp" if i == pick else "carry" if i <= place else "release"
+        t = np.linspace(
+            leg["start_time"], leg["end_time"], int((leg["end_time"] - leg["start_time"]) / 0.01) + 2
+        )
+        assert phases[kind].clearance(traj.at(t)[0]) > 0.0, f"leg {i} ({kind}) in contact"
+
+
+def _hermite_quintic(p0, v0, a0, p1, v1, a1, h):
+    """The quintic of a joint_trajectory_controller between two points, at the middle of [0, h]."""
+    A = np.array([[h**3, h**4, h**5], [3 * h**2, 4 * h**3, 5 * h**4], [6 * h, 12 * h**2, 20 * h**3]])
+    c = np.linalg.solve(A, np.stack([p1 - p0 - v0 * h - a0 * h * h / 2, v1 - v0 - a0 * h, a1 - a0]))
+    s = h / 2
+    return p0 + v0 * s + a0 * s * s / 2 + c[0] * s**3 + c[1] * s**4 + c[2] * s**5
+
+
+def _read_points(path: Path):
+    """(t, positions, velocities, accelerations) of an exported file, read with the standard readers."""
+    import csv
+    import json
+
+    import yaml
+
+    if path.suffix == ".csv":
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+        M = np.array(rows[1:], dtype=float)
+        n = (M.shape[1] - 1) // 3
+        return M[:, 0], M[:, 1 : 1 + n], M[:, 1 + n : 1 + 2 * n], M[:, 1 + 2 * n :]
+    data = yaml.safe_load(path.read_text()) if path.suffix == ".yaml" else json.loads(path.read_text())
+    points = data["points"]
+    t = np.array([p["time_from_start"]["sec"] + 1e-9 * p["time_from_start"]["nanosec"] for p in points])
+    return t, *(np.array([p[k] for p in points]) for k in ("positions", "velocities", "accelerations"))
+
+
+def _export_reads_back(tmp_path, capsys, traj, saved: Path) -> None:
+    """``planner export --rate 1000`` to each format: the numbers read back, the quintic within 1e-6 rad."""
+    for suffix in (".yaml", ".json", ".csv"):
+        out = tmp_path / f"planned{suffix}"
+        assert main(["export", str(saved), str(out), "--rate", "1000"]) == 0
+        capsys.readouterr()
+        t, P, V, A = _read_points(out)
+        steps = np.diff(t)
+        assert t[0] == 0.0 and abs(t[-1] - traj.duration) <= 5e-10
+        np.testing.assert_allclose(steps[:-1], 1e-3, rtol=0, atol=1e-9)
+        assert 0.0 < steps[-1] <= 1e-3 + 1e-9
+        q, qd, qdd = traj.at(np.minimum(t, traj.duration))[:3]
+        np.testing.assert_allclose(P, q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(V, qd, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(A, qdd, rtol=0, atol=1e-6)
+        middle = np.array(
+            [
+                _hermite_quintic(P[i], V[i], A[i], P[i + 1], V[i + 1], A[i + 1], steps[i])
+                for i in range(len(steps))
+            ]
+        )
+        assert np.max(np.abs(middle - traj.at(t[:-1] + steps / 2)[0])) <= 1e-6
+
+
+def _view_is_offline(tmp_path, capsys, saved: Path, urdf: str, problem_file: Path) -> None:
+    from html.parser import HTMLParser
+
+    page = tmp_path / "planned.html"
+    argv = ["view", str(saved), "--robot", urdf, "--tip", "panda_hand", "--scene", str(problem_file)]
+    assert main([*argv, "--html", str(page)]) == 0
+    capsys.readouterr()
+    assert page.stat().st_size <= 10_000_000
+    found = []
+
+    class Fetches(HTMLParser):
+        def handle_starttag(self, tag, attrs):
+            found.extend(
+                (tag, k, v) for k, v in attrs if k in ("src", "href", "srcset", "data") or tag == "link"
+            )
+
+    Fetches().feed(page.read_text(encoding="utf-8"))
+    assert found == []
+
+
+def _retimed_on_the_path(traj, arm) -> None:
+    """Retime of the planned row's samples at the FR3-like limits: every 1 kHz sample by differences."""
+    from planner.timing import retime
+
+    v, a = arm.v_max, np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
+    j = 500.0 * a
+    W = traj.q
+    fastest = retime(W, v_max=v, a_max=a, arm=arm)
+    timed = retime(W, v_max=v, a_max=a, j_max=j, arm=arm, dt=1e-3)
+    assert np.all(np.diff(timed.t) == pytest.approx(1e-3, abs=1e-12))
+    q = np.vstack([W[:1]] * 3 + [timed.q])  # at rest before the first sample
+    qd = np.diff(q, axis=0) / 1e-3
+    qdd = np.diff(qd, axis=0) / 1e-3
+    assert np.max(np.abs(qd) / v) <= 1.0 and np.max(np.abs(qdd) / a) <= 1.0
+    assert np.max(np.abs(np.diff(qdd, axis=0) / 1e-3) / j) <= 1.0
+    assert timed.duration <= 1.10 * fastest.duration
+    a_, b_ = timed.q[:-1], timed.q[1:]  # every waypoint on the retimed motion
+    d = b_ - a_
+    for w in W[:: max(1, len(W) // 60)]:
+        u = np.clip(np.einsum("ij,ij->i", w - a_, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300), 0, 1)
+        k = int(np.argmin(np.linalg.norm(a_ + u[:, None] * d - w, axis=1)))
+        t = float(timed.t[k] + u[k] * 1e-3)
+        for _ in range(4):  # Newton's projection of w onto the curve at(t)
+            q, qd = (x[0] for x in timed.at(np.array([t]))[:2])
+            t = float(np.clip(t + (w - q) @ qd / max(qd @ qd, 1e-300), timed.t[0], timed.t[-1]))
+        assert np.linalg.norm(timed.at(np.array([t]))[0][0] - w) <= 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("scenario", "index", "turn"), [("table_pick", 5, 40.0), ("table_under_pick", 2, 40.0)]
+)
+def test_mbm_pick_place_run_export_view_retime(tmp_path, capsys, scenario, index, turn):
+    """``planner run`` → the planned row through its via poses, collision-free; export, view, retime of it."""
+    urdf = robot_urdf("panda_description/urdf/panda.urdf")
+    arm = pl.robots.from_urdf(urdf, tip="panda_hand")
+    path = _mbm_pick_place(tmp_path, arm, scenario, index, turn)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 0, capsys.readouterr().err
+    capsys.readouterr()
+    problem = pl.problems.load(str(path))
+    saved = out / path.stem / "planned.npz"
+    traj = pl.Trajectory.load(saved)
+    legs = traj.result.legs
+    assert len(legs) == len(problem.task.via) + 1 and traj.result.certificate["ok"]
+    q, qd = traj.at(np.array([leg["end_time"] for leg in legs]))[:2]
+    for k, v in enumerate([*problem.task.via]):
+        np.testing.assert_allclose(problem.arm.fk(q[k]), v.value, atol=1e-9)
+    np.testing.assert_allclose(problem.arm.fk(q[-1]), problem.task.target, atol=1e-9)
+    assert np.max(np.abs(qd)) <= 1e-9
+    _collision_free(problem, traj)
+    _export_reads_back(tmp_path, capsys, traj, saved)
+    _view_is_offline(tmp_path, capsys, saved, urdf, path)
+    _retimed_on_the_path(traj, arm)
