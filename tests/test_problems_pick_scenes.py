@@ -39,8 +39,8 @@ def armar(tmp_path_factory):
     return pl.problems.load(str(path))
 
 
-def _one_line_error(capsys, argv) -> str:
-    assert main(argv) == 2
+def _one_line_error(capsys, argv, code: int = 2) -> str:
+    assert main(argv) == code
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1, err
     return err[0]
@@ -312,3 +312,17 @@ def test_mbm_pick_place_run_export_view_retime(tmp_path, capsys, scenario, index
     _export_reads_back(tmp_path, capsys, traj, saved)
     _view_is_offline(tmp_path, capsys, saved, urdf, path)
     _retimed_on_the_path(traj, arm)
+
+
+def test_a_start_in_collision_is_named_as_such_not_as_a_point(tmp_path, capsys):
+    """A box around the base: the start collides, and so does every IK solution of every point."""
+    robot_urdf("panda_description/urdf/panda.urdf")  # skip without the robots extra
+    text = SHIPPED.read_text(encoding="utf-8")
+    text += '\n[[scene.box]]\nname = "plinth"\nsize = [0.3, 0.3, 0.1]\nposition = [0.0, 0.0, 0.05]\n'
+    path = tmp_path / "plinth.toml"
+    path.write_text(text)
+    out = ["run", str(path), "--out", str(tmp_path / "out")]
+    err = _one_line_error(capsys, out, 1)  # InfeasibleProblem: a failed solve, exit 1
+    assert err.startswith("planner: solve failed: InfeasibleProblem: "), err
+    assert f"{path}: the planned row ([scene]): the start configuration is in collision" in err
+    assert "key '" not in err

@@ -594,9 +594,10 @@ def _point_names(task: Task) -> list[tuple[str, str]]:
 def _named(problem: Problem, task: Task, scenes: list, exc: PlannerError) -> PlannerError:
     """Return ``exc`` of :func:`planner.plan` with the file, the row and, where it is one, the point named.
 
-    A hand pose whose inverse-kinematics solutions (within the limits) are all in collision on
-    its leg's model (the point's own scene: the grasped object held, left, or in the scene) is
-    named with its key; any other failure is the planned row's.
+    When ``plan`` found a pose unreachable, the first hand pose whose inverse-kinematics
+    solutions (within the limits) are all in collision on its leg's model (the point's own
+    scene: the grasped object held, left, or in the scene) is named with its key; any other
+    failure (the start in collision: then every point's would be too) is the planned row's.
     """
     from planner.collision.model import CollisionModel
     from planner.errors import Unreachable
@@ -605,6 +606,8 @@ def _named(problem: Problem, task: Task, scenes: list, exc: PlannerError) -> Pla
     points = _point_names(task)
     targets = [v.value for v in task.via] + [task.target]
     for (what, key), target, scene in zip(points, targets, scenes, strict=True):
+        if not isinstance(exc, Unreachable):  # the start in collision, a leg not solved, ...
+            break
         if target.shape != (4, 4):
             continue
         model = scene if isinstance(scene, CollisionModel) else CollisionModel(problem.arm, scene)
