@@ -326,3 +326,55 @@ def test_a_start_in_collision_is_named_as_such_not_as_a_point(tmp_path, capsys):
     assert err.startswith("planner: solve failed: InfeasibleProblem: "), err
     assert f"{path}: the planned row ([scene]): the start configuration is in collision" in err
     assert "key '" not in err
+
+
+def _mbm_text(tmp_path) -> tuple[Path, str]:
+    """The MBM table_pick 5 pick-and-place file's text (not run: the loader's checks only)."""
+    arm = pl.robots.from_urdf(robot_urdf("panda_description/urdf/panda.urdf"), tip="panda_hand")
+    path = _mbm_pick_place(tmp_path, arm, "table_pick", 5, 40.0)
+    return path, path.read_text()
+
+
+#: One field wrong at a time: (what to replace, its replacement, the key named, a phrase).
+ONE_FIELD = [
+    ("durations = [4.0, 4.0, 2.0]", "durations = [nan, 4.0, 2.0]", "pick_place.durations", "finite"),
+    (
+        "durations = [4.0, 4.0, 2.0]",
+        "durations = [-4.0, 4.0, 2.0]",
+        "pick_place.durations",
+        "-4.0 at entry 0",
+    ),
+    (
+        "durations = [4.0, 4.0, 2.0]",
+        "durations = [4.0, true, 2.0]",
+        "pick_place.durations",
+        "True at entry 1",
+    ),
+    ("durations = [4.0, 4.0, 2.0]", "durations = [4.0, 4.0, [2.0]]", "pick_place.durations", "entry 2"),
+    ("durations = [4.0, 4.0, 2.0]", "durations = [4.0, 4.0]", "pick_place.durations", "a list of 3"),
+    ("durations = [4.0, 4.0, 2.0]", "durations = [1e-9, 4.0, 2.0]", "pick_place.durations", "≥ 0.001"),
+    ("approach = 0.1", "approach = -0.1", "pick_place.approach", "≥ 0"),
+    ("approach = 0.1", 'approach = "0.1"', "pick_place.approach", "'0.1'"),
+    ('axis = "z"', 'axis = "Z"', "pick_place.axis", "one of"),
+    ('object = "Can1"', 'object = "Can9"', "pick_place.object", "no scene object 'Can9'"),
+    ('object = "Can1"', "object = 1", "pick_place.object", "a scene object's name or"),
+    ("knots = 20", "knots = 20.5", "optimizer.knots", "integer"),
+    ('cost = "joint"', 'cost = "energy"', "optimizer.cost", "one of"),
+    ('moveit = "scene.yaml"', 'moveit = "none.yaml"', "scene.moveit", "not found"),
+    ('moveit = "scene.yaml"', 'moveit = "."', "scene.moveit", "folder"),
+    ("[pick_place.place]\n", "[pick_place.place]\nfoo = 1\n", "pick_place.place.foo", "unknown key"),
+    ('axis = "z"\n', 'axis = "z"\ntol = nan\n', "pick_place.tol", "finite"),
+    ("knots = 20\n", "knots = 20\nduration = 10.0\n", "optimizer.duration", "sum of pick_place.durations"),
+]
+
+
+@pytest.mark.parametrize(("old", "new", "key", "phrase"), ONE_FIELD)
+def test_one_field_wrong_is_one_line_naming_the_file_and_key(tmp_path, capsys, old, new, key, phrase):
+    path, text = _mbm_text(tmp_path)
+    assert text.count(old) == 1
+    path.write_text(text.replace(old, new))
+    out = tmp_path / "out"
+    err = _one_line_error(capsys, ["run", str(path), "--out", str(out)])
+    assert err.startswith(f"planner: error: {path}: key '{key}'"), err
+    assert phrase in err, err
+    assert not out.exists()

@@ -305,16 +305,18 @@ _show = _checks.show
 
 def _vector(table: _Table, key: str, value, n, *, scale=1.0, positive=False) -> np.ndarray:
     want = f"a list of {n} numbers" if n else "a list of numbers"
-    if not isinstance(value, list) or not all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
-    ):
+    if not isinstance(value, list):
         table.fail(key, want, value)
     if (n is not None and len(value) != n) or len(value) > _checks.MAX_WAYPOINTS:
         table.fail(key, want, value)
+    for i, v in enumerate(value):  # the entry that is not a number, named (a list of n is not news)
+        if not isinstance(v, (int, float)) or isinstance(v, bool):
+            table.fail(key, "", reason=f"expected {want}, got {_show(v)} at entry {i}")
     bound = _checks.MAX_MAGNITUDE  # a coordinate, an angle (scale ≤ 1: degrees to radians), a rate
     arr = table.check(key, lambda v, name: _checks.as_vector(v, len(v), name, bound=bound), value) * scale
     if positive and not np.all(arr > 0):
-        table.fail(key, "numbers > 0", value)
+        i = int(np.flatnonzero(~(arr > 0))[0])
+        table.fail(key, "", reason=f"expected numbers > 0, got {_show(value[i])} at entry {i}")
     return arr
 
 

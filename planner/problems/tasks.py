@@ -238,6 +238,12 @@ def _grasped(table: _Table, scene, pick: np.ndarray) -> tuple[str, tuple, bool]:
             Shape(s.kind, s.dims, inverse @ s.pose, s.name, s.vertices, s.faces, s.convex) for s in obj.shapes
         )
         return name, shapes, True
+    if table.has("object") and not isinstance(table.data["object"], dict):
+        table.fail(
+            table.dotted("object"),
+            "a scene object's name or a [pick_place.object] table",
+            table.data["object"],
+        )
     sub = table.table("object", required=True)
     kind = sub.string("kind", required=True, choices=_KINDS)
     name = sub.string("name", "grasped", max_length=_checks.MAX_LABEL_LENGTH)
