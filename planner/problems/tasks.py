@@ -540,7 +540,9 @@ def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | 
 
     Returns the ``planned`` row's trajectory, or None (no ``planned`` row) when the target
     or a via point is a hand position without orientation (``plan`` takes configurations and
-    poses); raises what :func:`planner.plan` raises when no certified motion is found.
+    poses); raises what :func:`planner.plan` raises when no certified motion is found, its
+    message starting with the file and the row, and naming the point and its key where a via
+    pose has no collision-free IK solution (:func:`_named`).
     """
     from planner.planning import plan
     from planner.trajectory import Trajectory
