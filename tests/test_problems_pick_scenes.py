@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import robot_urdf
+from conftest import robot_urdf, rtb_urdf
 from test_problems_pick import ARMAR, Q_PICK, Q_PLACE, pick_place_file
 
 import planner as pl
@@ -238,11 +238,11 @@ def _export_reads_back(tmp_path, capsys, traj, saved: Path) -> None:
         assert np.max(np.abs(middle - traj.at(t[:-1] + steps / 2)[0])) <= 1e-6
 
 
-def _view_is_offline(tmp_path, capsys, saved: Path, urdf: str, problem_file: Path) -> None:
+def _view_is_offline(tmp_path, capsys, saved: Path, urdf: str, problem_file: Path, tip="panda_hand") -> None:
     from html.parser import HTMLParser
 
     page = tmp_path / "planned.html"
-    argv = ["view", str(saved), "--robot", urdf, "--tip", "panda_hand", "--scene", str(problem_file)]
+    argv = ["view", str(saved), "--robot", urdf, "--tip", tip, "--scene", str(problem_file)]
     assert main([*argv, "--html", str(page)]) == 0
     capsys.readouterr()
     assert page.stat().st_size <= 10_000_000
@@ -378,3 +378,81 @@ def test_one_field_wrong_is_one_line_naming_the_file_and_key(tmp_path, capsys, o
     assert err.startswith(f"planner: error: {path}: key '{key}'"), err
     assert phrase in err, err
     assert not out.exists()
+
+
+#: The adjacent links of rtb-data's iiwa 14, never checked (rtb-data has no SRDF for it: without
+#: one the start (0, 30, 0, −60, 0, 60, 0)° is "in collision", link_4–link_5 overlapping).
+IIWA_SRDF = (
+    "<robot name='lbr_iiwa_14_r820'>"
+    + "".join(
+        f"<disable_collisions link1='{a}' link2='{b}' reason='Adjacent'/>"
+        for a, b in zip(
+            ["base_link", *(f"link_{i}" for i in range(1, 7))],
+            [f"link_{i}" for i in range(1, 8)],
+            strict=True,
+        )
+    )
+    + "</robot>"
+)
+
+
+@pytest.mark.slow
+def test_iiwa14_pick_place_on_a_table_run_export_view(tmp_path, capsys):
+    """The KUKA iiwa 14 (rtb-data's URDF, tip tool0) picks a can off a table and places it 50° round."""
+    urdf = rtb_urdf("xacro/kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf")
+    (tmp_path / "iiwa.srdf").write_text(IIWA_SRDF)
+    arm = pl.robots.from_urdf(urdf, tip="tool0")
+    pick = arm.fk(np.radians([20.0, 50.0, -10.0, -70.0, 15.0, 60.0, 30.0]))
+    c, s = np.cos(np.radians(-50.0)), np.sin(np.radians(-50.0))
+    turn = np.eye(4)
+    turn[:2, :2] = [[c, -s], [s, c]]
+    can = pick[:3, 3] + 0.06 * pick[:3, 2]  # below the tool (its z axis points down here)
+    path = tmp_path / "iiwa_pick.toml"
+    path.write_text(
+        textwrap.dedent(
+            f"""\
+            [robot]
+            kind = "urdf"
+            file = "{urdf}"
+            srdf = "iiwa.srdf"
+            tip = "tool0"
+            [start]
+            q_deg = [0.0, 30.0, 0.0, -60.0, 0.0, 60.0, 0.0]
+            [pick_place]
+            durations = [3.0, 3.0, 2.0]
+            approach = 0.08
+            object = "can"
+            [pick_place.pick]
+            pose = {_rows(pick)}
+            [pick_place.place]
+            pose = {_rows(turn @ pick)}
+            [optimizer]
+            knots = 20
+            cost = "joint"
+            [scene]
+            [[scene.cylinder]]
+            name = "can"
+            radius = 0.03
+            length = 0.10
+            position = [{", ".join(f"{x:.17g}" for x in can)}]
+            [[scene.box]]
+            name = "table"
+            size = [0.5, 1.4, 0.04]
+            position = [0.65, -0.1, {can[2] - 0.11:.17g}]
+            """
+        )
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 0, capsys.readouterr().err
+    capsys.readouterr()
+    problem = pl.problems.load(str(path))
+    saved = out / path.stem / "planned.npz"
+    traj = pl.Trajectory.load(saved)
+    legs = traj.result.legs
+    assert len(legs) == len(problem.task.via) + 1 and traj.result.certificate["ok"]
+    q = traj.at(np.array([leg["end_time"] for leg in legs]))[0]
+    for k, v in enumerate(problem.task.via):
+        np.testing.assert_allclose(arm.fk(q[k]), v.value, atol=1e-9)
+    np.testing.assert_allclose(arm.fk(q[-1]), problem.task.target, atol=1e-9)
+    _export_reads_back(tmp_path, capsys, traj, saved)
+    _view_is_offline(tmp_path, capsys, saved, urdf, path, tip="tool0")
