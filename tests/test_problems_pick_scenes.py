@@ -27,8 +27,12 @@ MBM = Path(__file__).parent / "data" / "mbm" / "panda" / "problems"
 SHIPPED = ROOT / "problems" / "panda_pick_place.toml"
 
 
+def _vec(v: np.ndarray) -> str:
+    return "[" + ", ".join(f"{x:.17g}" for x in v) + "]"
+
+
 def _rows(T: np.ndarray) -> str:
-    return "[" + ", ".join("[" + ", ".join(f"{x:.17g}" for x in row) + "]" for row in T) + "]"
+    return "[" + ", ".join(_vec(row) for row in T) + "]"
 
 
 @pytest.fixture(scope="module")
@@ -456,3 +460,67 @@ def test_iiwa14_pick_place_on_a_table_run_export_view(tmp_path, capsys):
     np.testing.assert_allclose(arm.fk(q[-1]), problem.task.target, atol=1e-9)
     _export_reads_back(tmp_path, capsys, traj, saved)
     _view_is_offline(tmp_path, capsys, saved, urdf, path, tip="tool0")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("scenario", "index"), [("table_pick", 5), ("bookshelf_tall", 3)])
+def test_a_sequence_of_five_poses_at_free_times_among_an_mbm_scene(tmp_path, capsys, scenario, index):
+    """Four via poses without times and a pose target: FK of free configurations on the request's line.
+
+    The configurations start + f (goal − start), f in [0.15, 0.85], that are free in the scene
+    (the independent check); both rows pass every pose (FK at their via times), the planned one
+    free on that check.
+    """
+    from test_problems_pick import _Phase
+
+    from planner.planning.mbm import read_request
+
+    urdf = robot_urdf("panda_description/urdf/panda.urdf")
+    where = MBM / f"{scenario}_panda"
+    shutil.copy(where / f"scene{index:04d}.yaml", tmp_path / "scene.yaml")
+    text = textwrap.dedent(
+        """\
+        [robot]
+        kind = "urdf"
+        package = "example-robot-data"
+        file = "panda_description/urdf/panda.urdf"
+        srdf = "panda_description/srdf/panda.srdf"
+        tip = "panda_hand"
+        [scene]
+        moveit = "scene.yaml"
+        """
+    )
+    arm = pl.robots.from_urdf(urdf, tip="panda_hand")
+    q0, goal = read_request(str(where / f"request{index:04d}.yaml"), arm.joint_names, arm.lower, arm.upper)
+    (tmp_path / "probe.toml").write_text(
+        text + f"[start]\nq = {_vec(q0)}\n[target]\nposition = [0.4, 0.0, 0.5]\n"
+    )
+    problem = pl.problems.load(str(tmp_path / "probe.toml"))
+    check = _Phase(problem, [(o.name, o.shapes) for o in problem.scene.objects])
+    line = [q0 + f * (goal - q0) for f in np.linspace(0.15, 0.85, 12)]
+    free = [q for q in line if check.clearance(q[None]) > 0.0]
+    assert len(free) >= 5
+    chosen = [free[i] for i in np.linspace(0, len(free) - 1, 5).astype(int)]
+    vias = "".join(f"[[via]]\npose = {_rows(arm.fk(q))}\n" for q in chosen[:4])
+    path = tmp_path / f"sequence_{scenario}.toml"
+    path.write_text(
+        text
+        + f"[start]\nq = {_vec(q0)}\n"
+        + vias
+        + f"[target]\npose = {_rows(arm.fk(chosen[4]))}\n"
+        + '[optimizer]\nknots = 30\ncost = "joint"\nduration = 8.0\n'
+    )
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 0, capsys.readouterr().err
+    capsys.readouterr()
+    problem = pl.problems.load(str(path))
+    for row in ("optimal", "planned"):
+        traj = pl.Trajectory.load(out / path.stem / f"{row}.npz")
+        times = np.array([v["t"] for v in traj.info["via"]])
+        assert np.all(np.diff(times) > 0) and 0 < times[0] and times[-1] < traj.duration
+        q = traj.at(times)[0]
+        for k, v in enumerate(problem.task.via):
+            np.testing.assert_allclose(arm.fk(q[k]), v.value, atol=1e-9)
+        np.testing.assert_allclose(arm.fk(traj.q[-1]), problem.task.target, atol=1e-9)
+    t = np.linspace(0.0, traj.duration, int(traj.duration / 0.01) + 2)
+    assert check.clearance(traj.at(t)[0]) > 0.0  # the planned row, free on the independent check
