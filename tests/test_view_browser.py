@@ -215,3 +215,26 @@ def test_an_upright_arm_is_in_view_over_the_whole_motion(browser, panda, tmp_pat
         assert 0 <= box["left"] < box["right"] <= width, (frame, box)
         assert 0 <= box["top"] < box["bottom"] <= min(height, bar["y"]), (frame, box)
     page.close()
+
+
+def test_a_problem_files_scene_page_from_the_command_draws_offline(browser, panda, tmp_path, capsys):
+    """``planner view --scene problems/panda_pick_place.toml`` (held22c): the table, the can, the arm."""
+    from planner.cli import main
+
+    _motion(panda).save(tmp_path / "t.npz")
+    argv = ["view", str(tmp_path / "t.npz"), "--robot", str(DATA / "panda.urdf"), "--tip", "panda_hand"]
+    problem = Path(__file__).parents[1] / "problems" / "panda_pick_place.toml"
+    assert main([*argv, "--scene", str(problem), "--fps", "20", "--html", str(tmp_path / "pick.html")]) == 0
+    capsys.readouterr()
+    page, requests, errors = _open(browser, (tmp_path / "pick.html").as_uri())
+    _wait(page)
+    page.wait_for_timeout(300)
+    names = {item["name"] for item in page.evaluate("window.plannerView.items")}
+    assert {"Can1", "table_top", "Object4"} <= names
+    page.screenshot(path=tmp_path / "pick.png")
+    assert _pixels(tmp_path / "pick.png").std() > 10.0
+    box = page.evaluate("window.plannerView.armBox()")
+    assert 0 <= box["left"] < box["right"] <= 900 and 0 <= box["top"] < box["bottom"] <= 600
+    assert errors == []
+    assert all(url.startswith(("file:", "blob:", "data:")) for url in requests), requests
+    page.close()
