@@ -355,6 +355,31 @@ def test_unreachable_and_invalid_input(hand_ik):
         hand_ik.nearest(hand_ik.arm.fk(np.zeros(7)), np.zeros(6))
 
 
+def test_no_solution_whatever_the_compiled_search_buffer_held(hand_ik, monkeypatch):
+    """A pose out of reach is Unreachable even when the search's output buffer held NaN.
+
+    The compiled search writes nothing on "no solution"; its branch was read from the
+    uninitialized buffer all the same, and NaN there (memory freed by an earlier array) made
+    ``int()`` raise ValueError (seen in 1 of 2 runs of a pick-and-place test). Every float
+    ``np.empty`` here is NaN-filled.
+    """
+    empty = np.empty
+
+    def nan_filled(shape, dtype=float, order="C", **kwargs):
+        out = empty(shape, dtype=dtype, order=order, **kwargs)
+        if out.dtype.kind == "f":
+            out.fill(np.nan)
+        return out
+
+    monkeypatch.setattr(np, "empty", nan_filled)
+    T = np.eye(4)
+    T[:3, 3] = [2.0, 0.0, 0.5]
+    with pytest.raises(Unreachable, match="out of reach"):
+        hand_ik.nearest(T, np.zeros(7))
+    with pytest.raises(Unreachable):
+        hand_ik.nearest(T, np.full(7, 0.1), weights=np.ones(7))
+
+
 # -- the compiled search against the NumPy reference -------------------------------------------
 def _compiled(ik):
     if not ik.compiled:

@@ -33,6 +33,7 @@ end), never a guess from the grid's D.
 from __future__ import annotations
 
 import ctypes
+import math
 import os
 
 import numpy as np
@@ -247,7 +248,8 @@ class CompiledSearch:
         Status 0 found (checked), 1 no solution (in the window), 3 found but failing the
         check (q is that answer); with ``pose_tol`` ≥ 0, −2 when T is not a rigid transform
         at that tolerance and −3 when q_ref has an entry that is not finite or beyond
-        ±``q_bound`` (T, q_ref C-contiguous float64).
+        ±``q_bound`` (T, q_ref C-contiguous float64). Without an answer (status 1, −2, −3)
+        q is NaN, the branch −1 and q7 NaN: the search writes nothing then.
         """
         w = self._w if weights is None else np.ascontiguousarray(weights, dtype=float)
         out = np.empty(10)  # q (7), then branch, q7, D
@@ -269,6 +271,8 @@ class CompiledSearch:
         )
         if status == -1:
             raise MemoryError("the compiled q7 search ran out of memory")
+        if status not in (0, 3):  # nothing written: the buffer's contents are not an answer
+            return status, np.full(7, np.nan), -1, math.nan
         return status, out[:7], int(out[7]), float(out[8])
 
 
