@@ -118,9 +118,10 @@ MAX_ITER = 150
 #: declined (the benchmark's hand cases take 1–2 at w = 1e-2). Through hand positions at
 #: w = 1e-4 the walk along the self-motion is mostly Gauss–Newton steps: on 30 held-out
 #: random via sets (benchmarks/via_heldout.py: the Panda, the iiwa 14 and ARMAR, given and
-#: free times) 30 declined 11 runs, whose whole NLP then took 0.5–23 s of IPOPT; 6 of them
-#: converge within 120 (35–55 Gauss–Newton steps, 0.2–0.4 s at load 6), and the 5 that
-#: take more do not converge within 120 either (they cost up to ~1 s more before IPOPT).
+#: free times) most of the 12 runs declined ended at 30, whose whole NLP then took 0.5–23 s
+#: of IPOPT; 6 of them converge within 120 (35–55 Gauss–Newton steps, 0.2–0.4 s at load 6),
+#: 3 more with :data:`_EXACT_RETRY` (benchmarks/trajopt.md, via18). A run that does not
+#: converge costs up to ~1 s more before IPOPT.
 MAX_GAUSS_NEWTON = 120
 #: After a Gauss–Newton step the line search shortened, the next is Gauss–Newton too without
 #: trying the exact Hessian, except every this many Gauss–Newton steps. Without the retry a
