@@ -482,12 +482,24 @@ def _view_scene(path: str):
     return Scene.from_table(data["scene"], path=path)
 
 
+def _locked_value(text: str) -> tuple[str, float]:
+    """Parse ``--locked JOINT=VALUE`` (the value a finite number [rad or m])."""
+    name, sep, value = text.partition("=")
+    try:
+        number = float(value)
+    except ValueError:
+        number = float("nan")
+    if not sep or not name or not abs(number) < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected JOINT=VALUE with a finite number, got {text!r}")
+    return name, number
+
+
 def _view(args, term) -> tuple[int, str]:
     from planner import view
     from planner.robots import from_urdf
 
     traj = _load_trajectory(args.traj)
-    arm = from_urdf(args.robot, tip=args.tip)
+    arm = from_urdf(args.robot, tip=args.tip, base=args.base, locked=dict(args.locked or []))
     if args.scene is not None and os.path.exists(args.scene) and not os.path.isfile(args.scene):
         # a FIFO would block the reader for ever; a folder or a device is no scene either
         raise InvalidInput(
@@ -721,6 +733,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("traj", metavar="TRAJ", help="a saved trajectory (.npz or .csv)")
     p.add_argument("--robot", required=True, metavar="URDF", help="the arm's URDF")
     p.add_argument("--tip", required=True, metavar="LINK", help="the hand frame of the URDF")
+    p.add_argument(
+        "--base", metavar="LINK", help="the link the arm starts from (the joints before it locked)"
+    )
+    p.add_argument(
+        "--locked",
+        action="append",
+        type=_locked_value,
+        metavar="JOINT=VALUE",
+        help="a locked joint's value [rad or m] (repeatable; the others at 0)",
+    )
     p.add_argument(
         "--scene",
         metavar="SCENE",

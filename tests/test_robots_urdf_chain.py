@@ -241,3 +241,34 @@ def test_a_spherized_urdf_is_compared_at_the_locked_values(tmp_path):
         pl.collision.load_geometry(
             model, urdf, spheres=mbm / "panda_spherized.urdf", locked={"panda_finger_joint1": 0.03}
         )
+
+
+def test_planner_view_takes_the_chain(tmp_path, capsys, pr2):
+    """``planner view --base --locked``: the page of the 7-joint arm's trajectory; without them, one line."""
+    from planner.cli import main
+
+    path, _ = pr2
+    arm = pl.robots.from_urdf(path, tip=TIP, base="torso_lift_link", locked={"torso_lift_joint": 0.2})
+    q0 = 0.5 * (np.asarray(arm.lower) + np.asarray(arm.upper))
+    traj = pl.trajopt.min_jerk(
+        arm, q0, q_goal=np.clip(q0 + 0.2, arm.lower, arm.upper), duration=1.0, cost="joint"
+    )
+    traj.save(tmp_path / "t.npz")
+    argv = ["view", str(tmp_path / "t.npz"), "--robot", path, "--tip", TIP]
+    chain = ["--base", "torso_lift_link", "--locked", "torso_lift_joint=0.2"]
+    assert main([*argv, *chain, "--html", str(tmp_path / "v.html")]) == 0
+    assert (tmp_path / "v.html").read_text(encoding="utf-8").startswith("<!DOCTYPE html>")
+    capsys.readouterr()
+    for bad, words in (
+        ([], "expected a trajectory of the arm's 8 joints, got 7"),
+        (["--base", "torso_lift_link", "--locked", "torso_lift_joint"], "expected JOINT=VALUE"),
+        (["--base", "torso_lift_link", "--locked", "torso_lift_joint=0.9"], "outside the joint's limits"),
+    ):
+        try:
+            code = main([*argv, *bad, "--html", str(tmp_path / "w.html")])
+        except SystemExit as exc:  # a usage error: argparse's exit
+            code = exc.code
+        assert code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0]
+    assert not (tmp_path / "w.html").exists()
