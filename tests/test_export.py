@@ -171,6 +171,26 @@ def test_the_fewest_points_of_sampled_motions_stay_within_tol(seed, samples, dur
     assert _resampled_error(message, traj, rate=20_000.0) <= tol
 
 
+@settings(max_examples=30, deadline=None)
+@given(st.integers(10_000_000, 5_000_000_000), st.floats(0.0, 0.999), st.sampled_from([None, 1000.0, 333.0]))
+def test_every_point_time_read_back_is_within_the_trajectory(whole_ns, fraction, rate):
+    """A duration between two nanoseconds: the last point's time_from_start is not past the end.
+
+    It was the duration rounded to the nearest nanosecond (up to 0.5 ns past the end, so that
+    ``traj.at`` refused the time read back from the message); each point's stamp, read back,
+    is a time of the trajectory and its state the trajectory's there (the last: its end).
+    """
+    duration = (whole_ns + fraction) / NS
+    t = np.linspace(0.0, duration, 5)
+    traj = pl.Trajectory(t, np.column_stack([np.sin(t), t**2]))
+    message = export.joint_trajectory(traj, rate=rate)
+    times = _message_times(message) / NS
+    assert times[-1] <= duration and times[-1] > duration - 2e-9
+    q = traj.at(times)[0]  # raises if a time is past the end
+    np.testing.assert_allclose(np.array([p["positions"] for p in message["points"]])[:-1], q[:-1], atol=1e-12)
+    np.testing.assert_allclose(message["points"][-1]["positions"], traj.q[-1], atol=0)
+
+
 def test_a_motion_with_a_jump_is_refused():
     cubic = _single_cubic().cubic
     jerk = np.array([[4.0, -3.0], [4.0, -3.0]])

@@ -3,7 +3,8 @@
 A ROS 2 ``builtin_interfaces/Duration`` counts integer nanoseconds, so every point time is
 chosen as an integer number of nanoseconds n_k after the trajectory's first sample t_0, and
 the point's state is the trajectory's own at t_0 + n_k · 10⁻⁹ s (:meth:`planner.Trajectory.at`;
-the last point, at the duration rounded to the nanosecond, takes the state at the end).
+the last point, at the duration rounded down to the nanosecond, takes the state at the end: every
+point time is within the trajectory, so ``traj.at`` takes each read back).
 
 * **as few points as needed** (``rate`` None): from each point, the next is put as late as
   the quintic between them (:mod:`planner.export.quintic`) stays within ``tol`` of the
@@ -62,7 +63,7 @@ class QuinticPoints:
         Point times [ns] after the trajectory's first sample, increasing, from 0.
     t : ndarray (K,)
         The trajectory times they stand for [s]: t_0 + ns · 10⁻⁹, and for the last point (at
-        the duration rounded to the nanosecond) the trajectory's end t_{N−1} itself.
+        the duration rounded down to the nanosecond) the trajectory's end t_{N−1} itself.
     q, qd, qdd : ndarray (K, n)
         The trajectory's state there [rad, rad/s, rad/s²] (:meth:`planner.Trajectory.at`).
     deviation : ndarray (K − 1, n)
@@ -108,7 +109,7 @@ class _Motion:
     def __init__(self, traj: Trajectory):
         self.traj, self.p = traj, traj.polynomial
         self.t0 = float(traj.t[0])
-        self.end_ns = int(round(traj.duration * _NS))
+        self.end_ns = int(math.floor(traj.duration * _NS))  # ≤ the duration: t_0 + ns 10⁻⁹ within it
 
     def times(self, ns: np.ndarray) -> np.ndarray:
         """Return t_0 + ns · 10⁻⁹ [s], clipped to the trajectory's end, and the end itself for its ns."""
