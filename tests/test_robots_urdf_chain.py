@@ -154,7 +154,7 @@ def test_bad_base_or_locked_is_refused(pr2, options, words):
     assert words in str(info.value)
 
 
-def _problem(tmp_path, robot: str) -> str:
+def _problem(tmp_path, robot: str, tip: str = TIP) -> str:
     """A reach problem file for PR2's right arm with the given [robot] lines."""
     text = f"""
 name = "pr2_reach"
@@ -164,7 +164,7 @@ description = "PR2's right arm from its torso"
 kind = "urdf"
 package = "example-robot-data"
 file = "{PR2}"
-tip = "{TIP}"
+tip = "{tip}"
 {robot}
 
 [start]
@@ -272,3 +272,10 @@ def test_planner_view_takes_the_chain(tmp_path, capsys, pr2):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and words in err[0]
     assert not (tmp_path / "w.html").exists()
+
+
+def test_a_bad_tip_in_a_problem_file_names_its_key(tmp_path, pr2):
+    path = _problem(tmp_path, 'base = "torso_lift_link"', tip="r_gripper_tool_frme")
+    with pytest.raises(ProblemFileError, match="tip frame 'r_gripper_tool_frme' not found") as info:
+        pl.problems.load(path)
+    assert info.value.key == "robot.tip"

@@ -479,7 +479,8 @@ def urdf_arm(table: _Table, urdf, tip, chain: dict, **files):
         return robots.from_urdf(urdf, tip=tip, **chain, **files)
     except InvalidInput as exc:
         text = str(exc)
-        key = "locked" if text.startswith("locked") else "base" if text.startswith("base frame") else "file"
+        prefixes = (("locked", "locked"), ("base frame", "base"), ("tip frame", "tip"))
+        key = next((key for prefix, key in prefixes if text.startswith(prefix)), "file")
         table.fail(table.dotted(key), "", reason=text)
 
 
