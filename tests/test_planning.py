@@ -299,7 +299,9 @@ def test_each_error_class():
     scene, start, goal = request("box", 1)
     hand = arm.fk(start)[:3, 3]
     around = scene.with_object("block", Shape.box(0.3, 0.3, 0.3).placed(_at(hand)))
-    with pytest.raises(InfeasibleProblem, match="start configuration is in collision"):
+    with pytest.raises(
+        InfeasibleProblem, match=r"start configuration is in collision .* between \S+ and block"
+    ):
         pl.plan(arm, around, start, goal)
     outside = goal.copy()
     outside[3] = 1.0
@@ -377,3 +379,22 @@ def test_the_140_mbm_problems_are_solved_and_verified_independently():
             assert np.all(v <= arm.v_max) and np.all(a <= A_MAX), (scenario, index)
             solved += 1
     assert solved >= 0.98 * 20 * len(SCENARIOS), failures
+
+
+def test_a_start_in_self_collision_names_the_pair_and_the_missing_srdf():
+    """Without an SRDF the neighbour links of the MotionBenchMaker Panda touch at its start.
+
+    The message names the pair whose exact distance is the clearance (the least of every
+    pair's coal distance, computed here one by one) and says to give the SRDF.
+    """
+    arm = pl.robots.from_urdf(MBM / "panda.urdf", tip="panda_hand")
+    start = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    model = pl.collision.CollisionModel(arm, Scene())
+    clearance, pair = model.nearest_pair(start)
+    model.exact.place(start)
+    each = [model.exact.distance(e) for e in range(len(model.pairs))]
+    assert clearance == min(each) == model.clearance(start) and pair == model.pairs[int(np.argmin(each))]
+    with pytest.raises(InfeasibleProblem) as info:
+        pl.plan(arm, Scene(), start, start + 0.1)
+    text = str(info.value)
+    assert f"between {pair.names[0]} and {pair.names[1]}" in text and "give the arm's SRDF" in text

@@ -355,18 +355,24 @@ class CollisionModel:
         Branch and bound on the proxy: a pair whose proxy minimum is ≥ the best exact distance so
         far cannot be nearer and is not computed.
         """
+        return self.nearest_pair(q)[0]
+
+    def nearest_pair(self, q) -> tuple[float, ExactPair | None]:
+        """Return (:meth:`clearance` at q [m], the exact pair that attains it, or None without pairs)."""
         q = self._q(q)
         low = self.kernel.minima(q)
         if low is None:
             self._refuse(q)
-        best = np.inf
+        best, which = np.inf, None
         with silenced():
             self.exact.place(q)
             for e in np.argsort(low, kind="stable"):
                 if low[e] >= best:
                     break
-                best = min(best, self.exact.distance(int(e)))
-        return float(best)
+                d = self.exact.distance(int(e))
+                if d < best:
+                    best, which = d, self.pairs[int(e)]
+        return float(best), which
 
     def pair_lower_bounds(self, q, *, threshold: float | None = None) -> np.ndarray:
         """Per exact pair, a proven lower bound ℓ_e(q) [m] on the distance between its shapes.

@@ -35,10 +35,17 @@ def check_endpoint(model, q: np.ndarray, what: str) -> None:
             status=f"{what}_outside_limits",
         )
     if model.in_collision(q):
-        clearance = model.clearance(q)
+        clearance, pair = model.nearest_pair(q)
+        between = "" if pair is None else f" between {pair.names[0]} and {pair.names[1]}"
+        unpaired = pair is not None and pair.kind == "self" and not arm.geometry.disabled
+        hint = (
+            "; no SRDF pair is disabled, so touching neighbour links collide: give the arm's SRDF"
+            if unpaired
+            else ""
+        )
         raise InfeasibleProblem(
             f"the {what} configuration is in collision on the exact model (clearance "
-            f"{clearance:.4g} m, margin {model.margin:g} m)",
+            f"{clearance:.4g} m{between}, margin {model.margin:g} m){hint}",
             status=f"{what}_in_collision",
         )
 
