@@ -290,7 +290,7 @@ def test_known_misses_in_the_elbow_band(rounded, name):
     q[3] = KNOWN_MISSES[name][3]
     q[[1, 5]] = [math.copysign(max(abs(x), 0.05), x) for x in q[[1, 5]]]
     qn = ik.nearest(T, q_ref)
-    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
     dn = float(np.linalg.norm(qn - q_ref))
     psi = np.linspace(-np.pi, np.pi, 20001)
     Q = ik.form.angles(ik.form.setup(T[None]), psi[None], lower=ik.lower, upper=ik.upper)[0].reshape(-1, 7)
@@ -348,7 +348,7 @@ def test_nearest_is_the_best_in_the_elbow_band(rounded, case):
     q_ref = arm.lower + np.array(ref) * (arm.upper - arm.lower)
     T = arm.fk(q)
     qn = ik.nearest(T, q_ref)
-    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
     psi = np.linspace(-np.pi, np.pi, 20001)
     Q = ik.form.angles(ik.form.setup(T[None]), psi[None], lower=ik.lower, upper=ik.upper)[0].reshape(-1, 7)
     Q = Q[np.all((Q >= arm.lower) & (Q <= arm.upper), axis=1)]
@@ -540,14 +540,14 @@ def test_nearest_in_the_band_of_solutions(rounded, name):
     assert dn <= band + 1e-9
 
 
-@pytest.mark.xfail(strict=True, reason="open: Newton within the box does not reach 1e-12 from this answer")
 def test_known_miss_answer_not_a_solution(rounded):
     """Found by the 400-example run: nominal URDF, θ2 = −1e-6, θ1, θ3, θ4, θ6, θ7 on their lower limits.
 
-    nearest answers 4.0604676 from q_ref, reproducing the pose to 3.7e-11 only (its check is
-    1e-9): Newton within the limits stalls there (joints on their limits), and SrsIK keeps the
-    answer (35 of 360 held-out answers, up to 8.3e-10). solve_numeric (tol 1e-12) answers a
-    solution 4.0604696 away.
+    A strict xfail before: nearest answered 4.0604676 from q_ref, reproducing the pose to 3.7e-11
+    only (its check is 1e-9): Newton within the limits stalls there (the branch's exact solution
+    lies 5e-11 rad beyond the θ6 limit), and SrsIK kept the answer (28 of 400 near-singular
+    draws so, up to 2.3e-10). Now such an answer is not returned (SrsIK._exact): the answer
+    is a solution (4.0604696 away), no farther than solve_numeric's (tol 1e-12).
     """
     arm, ik = rounded(None)
     q = arm.lower + np.array([0.0, 0.0, 0.0, 0.0, 0.25, 0.0, 0.0]) * (arm.upper - arm.lower)
@@ -556,15 +556,20 @@ def test_known_miss_answer_not_a_solution(rounded):
     q[5] = math.copysign(max(abs(q[5]), 0.05), q[5])
     T = arm.fk(q)
     q_ref = arm.lower + np.array([0.0, 0.0, 0.5, 1.0, 0.0, 1.0, 0.0]) * (arm.upper - arm.lower)
-    assert pose_error(arm, ik.nearest(T, q_ref), T) <= SOLUTION_TOL
+    qn = ik.nearest(T, q_ref)
+    assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
+    qm = solve_numeric(arm, T, q_ref, closed_form=False, tol=1e-12)
+    assert pose_error(arm, qm, T) <= SOLUTION_TOL
+    dn = float(np.linalg.norm(qn - q_ref))
+    assert dn <= float(np.linalg.norm(qm - q_ref)) + 1e-9
 
 
 def _agrees_near_singular(rounded, case):
     """Within 1e-12 … 1e-6 of q2, q4 or q6 = 0 on rounded URDFs: no Unreachable, the global nearest.
 
     The pose comes from a configuration (a known solution): intervals are not empty; nearest
-    reproduces the pose (its check, 1e-9), is within the limits, is no farther from q_ref than
-    that solution, than the best of a dense ψ scan of all branches, or than the numeric IK's
+    is a solution (SOLUTION_TOL by Pinocchio FK, within the limits), is no farther from q_ref than
+    that solution, than the best solution of a dense ψ scan of all branches, or than the numeric IK's
     answer from q_ref (tol 1e-12: a solution by the definition, so no allowance for its pose
     error); from the solution itself it returns that solution; solve_numeric hands the pose
     to the closed form.
@@ -578,7 +583,7 @@ def _agrees_near_singular(rounded, case):
     q_ref = arm.lower + np.array(ref) * (arm.upper - arm.lower)
     assert ik.intervals(T), "a pose reached by an in-limit configuration has feasible arm angles"
     qn = ik.nearest(T, q_ref)
-    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
     dn = float(np.linalg.norm(qn - q_ref))
     assert dn <= np.linalg.norm(q - q_ref) + 1e-9
     # the dense scan: every branch on 20001 arm angles, each row checked by the arm's FK
@@ -588,8 +593,8 @@ def _agrees_near_singular(rounded, case):
     d = np.linalg.norm(Q - q_ref, axis=1)
     best = Q[np.argsort(d)[:20]]
     F = arm.fk_batch(best)
-    good = (np.linalg.norm(F[:, :3, 3] - T[:3, 3], axis=1) <= 1e-9) & (
-        np.abs(F[:, :3, :3] - T[:3, :3]).max(axis=(1, 2)) <= 1e-9
+    good = (np.linalg.norm(F[:, :3, 3] - T[:3, 3], axis=1) <= SOLUTION_TOL) & (
+        np.abs(F[:, :3, :3] - T[:3, :3]).max(axis=(1, 2)) <= SOLUTION_TOL
     )
     if good.any():
         assert dn <= np.linalg.norm(best[good] - q_ref, axis=1).min() + 1e-9
@@ -618,7 +623,7 @@ def near_stretched_check(rounded, digits, poses: int) -> None:
         T = arm.fk(q)
         q_ref = rng.uniform(arm.lower, arm.upper)
         qn = ik.nearest(T, q_ref)
-        assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+        assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
         assert ik.intervals(T)
         assert len(ik.solve_all(T, per_interval=2))
         np.testing.assert_array_equal(solve_numeric(arm, T, q_ref), qn)  # lost 35 of 200 to Unreachable
@@ -673,7 +678,7 @@ def test_unreachable_means_proved(rounded, digits):
             qn = ik.nearest(T, np.zeros(7))
         except SolverError:
             continue
-        assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+        assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
 
 
 class _Refusing:
@@ -744,7 +749,7 @@ def test_stretched_and_aligned_poses_get_a_verified_nearest(rounded, case):
     T = arm.fk(q)
     q_ref = arm.lower + np.array(ref) * (arm.upper - arm.lower)
     qn = ik.nearest(T, q_ref)
-    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
     assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
 
 
@@ -781,7 +786,7 @@ def test_stretched_and_aligned_nearest_is_global_known_miss(rounded):
     )
     T = arm.fk(q)
     qn = ik.nearest(T, q_ref)
-    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
     assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
     member = q.copy()
     for i, k in ((0, 2), (4, 6)):  # each pair: x + y = q_i + q_k nearest (r_i, r_k), x = (r_i + s − r_k)/2
@@ -832,7 +837,7 @@ def assert_no_farther_than_q(arm, ik, q, q_ref) -> None:
     q_ref = np.array(q_ref)
     T = arm.fk(q)
     qn = ik.nearest(T, q_ref)
-    assert pose_error(arm, qn, T) <= 1e-9 and in_limits(arm, qn)
+    assert pose_error(arm, qn, T) <= SOLUTION_TOL and in_limits(arm, qn)
     assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + slack(arm, qn, T) + 1e-9
 
 

@@ -48,6 +48,9 @@ is a seed, refined here on the arm's own kinematics. Notation as in
   σ_max and J's null space), restored along the other directions by truncated Gauss–Newton
   (δ = J_k⁺ e), kept when it reproduces T to τ by :meth:`pose_error` nearer q_ref (halved
   otherwise): the nearest point of the band, to first order.
+* :meth:`Polisher.into_limits` — from a point just outside the limits' solutions (Newton
+  within the limits stalled there), the solutions followed without the limits along the
+  self-motion to where they enter the limits, in both senses.
 * :meth:`Polisher.pose_error` — the check, by the arm's Pinocchio forward kinematics
   (independent of the compiled chain the iterations use): position error ‖Δp‖ [m] and the
   largest rotation-matrix entry error (max |ΔR|), the larger of the two.
@@ -86,6 +89,9 @@ _BAND_RANK = 1e-4  # relative: ... and below this, descend_band's near-null dire
 _BAND_ITERS = 12  # most steps of descend_band
 _BAND_CUTS = 30  # descend_band's step is halved at most this many times
 _BAND_RESTORE = 3  # truncated Gauss–Newton steps restoring each of its steps
+_TRACE_STEP = 0.02  # [rad] into_limits' step along the self-motion ...
+_TRACE_STEPS = 150  # ... at most this many a sense (3 rad)
+_TRACE_BOX = 1e3  # [rad] into_limits' iterations are unbounded (a box this wide)
 
 
 class Polisher:
@@ -396,6 +402,52 @@ class Polisher:
                 return y, d
             dx, reach = 0.25 * dx, 4.0 * reach
         return x, math.inf
+
+    def into_limits(self, T: np.ndarray, q: np.ndarray, *, tol: float) -> list[np.ndarray]:
+        """Follow the solutions of T from q (7,) without the limits to where they enter them.
+
+        Where Newton within the limits stalls short of a solution (joints on their bounds,
+        the exact set just outside the box), the exact set near q is reached by undamped
+        Gauss–Newton without the limits (:func:`_restore`, boxes of ±1e3 rad), then followed
+        along the self-motion (J (6, 7) of full rank: its null vector t) in both senses, steps
+        of up to :data:`_TRACE_STEP` rad along t each restored onto e = 0 (quartered, up to 8
+        times, where the restoration misses, doubled back after), at most :data:`_TRACE_STEPS`
+        steps a sense. Returns the first point of each sense within the
+        limits whose ‖e‖ ≤ ``tol`` [m, rad] (0, 1 or 2 rows (7,)); none where J is singular
+        (σ_min ≤ 1e-12 σ_max: the self-motion is not one curve) or a restoration misses tol.
+        """
+        if q.shape[0] != 7:
+            return []
+        search = self._search(T)
+        wide = np.full(7, _TRACE_BOX)
+        y, err = _restore(
+            search, np.array(q, dtype=float), -wide, wide, _UNDAMPED, steps=_FINISH_STEPS, tol=0.1 * tol
+        )
+        if not err <= tol:
+            return []
+        out = []
+        for sense in (1.0, -1.0):
+            x, prev, h = y, None, _TRACE_STEP
+            for _ in range(_TRACE_STEPS):
+                _, J = search.error_jacobian(x)
+                t = _tangent(J)
+                if t is None:
+                    break
+                t = sense * t if prev is None else (t if t @ prev >= 0.0 else -t)
+                for _ in range(_SETTLE_CUTS):  # the step quartered where the curve bends too sharply
+                    z, err = _restore(
+                        search, x + h * t, -wide, wide, _UNDAMPED, steps=_RESTORE_STEPS, tol=0.1 * tol
+                    )
+                    if err <= tol:
+                        break
+                    h *= 0.25
+                else:
+                    break
+                x, prev, h = z, t, min(2.0 * h, _TRACE_STEP)
+                if np.all((x >= self.lower) & (x <= self.upper)):
+                    out.append(x)
+                    break
+        return out
 
     def smallest_singular_value(self, T: np.ndarray, q: np.ndarray) -> float:
         """Return σ_min of the pose Jacobian J(q) (6, n) [m or 1 per rad]: 0 at a singular configuration."""

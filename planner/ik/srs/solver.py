@@ -29,7 +29,7 @@ from planner._checks import (
 from planner.errors import InvalidInput, PlannerError, SolverError, Unreachable
 from planner.ik.interval_sets import merge_intervals
 from planner.ik.polish import Polisher
-from planner.ik.srs import corner, family, lines, search
+from planner.ik.srs import corner, exact, family, lines, search
 from planner.ik.srs.arm_angle import BRANCHES, TAU_MARGIN, ArmAngleForm, rotation
 from planner.ik.srs.intervals import LIMIT_TOL, assemble, feasible_cells
 from planner.ik.srs.native import compiled_for
@@ -71,6 +71,7 @@ _LINE_SAMPLES = 16  # _with_lines seeds from the closed form's rows at this many
 _LINE_SETTLED = 8  # ... and settles at most this many of its nearest seeds
 _BOUND_SEEDS = 4  # _with_bounds finishes at most this many candidates with joints held on their bounds
 _BAND_TOL = 0.5 * SOLUTION_TOL  # m: _in_band's largest wrist shift (half of it: the polish's margin)
+_HALF_TOL = 0.5 * SOLUTION_TOL  # m and rad: _exact_rows polishes rows the check's FK puts above this
 _BAND_SHIFTS = np.array([-1.0, -0.5, -0.25, 0.25, 0.5, 1.0])  # _in_band's wrist shifts, in _BAND_TOL
 _BAND_GAP = 1e-9  # 1 − |K/ρ4| at or below this (|θ4 − stretched| ≲ 4.5e-5 on the iiwa): _in_band searches
 _WEIGHT_FLOOR = 1e-9  # relative: _band_step raises weights below this times the largest to it
@@ -195,7 +196,7 @@ class SrsIK:
             if psi - psi == 0.0:  # finite
                 k, rows = nat.solve(T, psi)
                 if k >= 0:
-                    return rows[:k].copy()
+                    return self._exact_rows(T, rows[:k].copy()) if self._inexact else rows[:k].copy()
                 if k == -2:  # a clipped row misses the pose: polished by the NumPy path
                     return self._solve_py(T, psi)
                 self._refuse(T)  # k == -1
@@ -208,7 +209,7 @@ class SrsIK:
     def _solve_py(self, T: np.ndarray, psi: float) -> np.ndarray:
         """:meth:`solve` in NumPy, rows that miss the pose after clipping polished."""
         q, ok, strict = self._solve_rows(T[None], np.array([[psi]]))
-        return self._repaired(T, q[0, 0][ok[0, 0]], strict[0, 0][ok[0, 0]], "solve")
+        return self._repaired(T, q[0, 0][ok[0, 0]], strict[0, 0][ok[0, 0]], "solve", final=True)
 
     def _solve_rows(self, Ts: np.ndarray, psi: np.ndarray):
         """All branches at ψ (N, P): q (N, P, 8, 7) clipped, in-limit flags (N, P, 8).
@@ -239,7 +240,8 @@ class SrsIK:
                 "the rotation block must be orthonormal with det +1 and the last row (0, 0, 0, 1)"
             )
         if self._native is not None:
-            return self._native.solve_batch(Ts, psi)
+            q, ok = self._native.solve_batch(Ts, psi)
+            return self._exact_batch(Ts, q, ok) if self._inexact else (q, ok)
         n = Ts.shape[0]
         q = np.empty((n, 8, 7))
         ok = np.empty((n, 8), dtype=bool)
@@ -249,6 +251,20 @@ class SrsIK:
             q[sl], ok[sl] = qc[:, 0], okc[:, 0]
         ok &= self._passes(Ts, q)
         q[~ok] = np.nan
+        return self._exact_batch(Ts, q, ok) if self._inexact else (q, ok)
+
+    def _exact_batch(self, Ts: np.ndarray, q: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`solve_batch`'s q (N, 8, 7), ok (N, 8), every ok row made a solution (:meth:`_exact_rows`).
+
+        A row that no polish makes one is marked not ok (NaN).
+        """
+        for i in np.flatnonzero(ok.any(axis=1)):
+            for b in np.flatnonzero(ok[i]):
+                rows = self._exact_rows(Ts[i], q[i, b][None])
+                if len(rows):
+                    q[i, b] = rows[0]
+                else:
+                    ok[i, b], q[i, b] = False, np.nan
         return q, ok
 
     # -- the arm angle of a configuration -------------------------------------------
@@ -375,7 +391,7 @@ class SrsIK:
                 "solve_all: the feasible arm-angle intervals hold no solution at the sampled ψ "
                 "(inconsistent intervals); please report this pose"
             )
-        sols = self._repaired(T, sols, np.concatenate(exact), "solve_all")
+        sols = self._repaired(T, sols, np.concatenate(exact), "solve_all", final=True)
         if not len(sols):
             raise SolverError(
                 "solve_all: no sampled solution of the widened limits near the stretched elbow "
@@ -427,7 +443,7 @@ class SrsIK:
             except Unreachable:
                 pass  # no solution keeps the margin: the nearest within the full limits
         q, _, _ = self._nearest(T, ref, w)
-        return self._to_solution(T, q)
+        return self._to_solution(T, q, ref, w)
 
     def _shrunk(self, margin) -> SrsIK:
         """Return the solver of this arm with every joint range shrunk by ``margin`` rad at both ends.
@@ -440,20 +456,65 @@ class SrsIK:
             self._inner[m] = SrsIK(self.arm.with_limits(lower=self.lower + m, upper=self.upper - m))
         return self._inner[m]
 
-    def _to_solution(self, T, q) -> np.ndarray:
-        """Return q (7,), polished onto T within the limits when it misses T by more than SOLUTION_TOL.
+    def _to_solution(self, T, q, ref, w) -> np.ndarray:
+        """Return nearest's answer from the search's q (7,): a solution, within SOLUTION_TOL.
+
+        q itself when it reproduces T to SOLUTION_TOL by Pinocchio FK (every answer of an exact
+        SRS arm away from singular configurations, ~1e-15); else :meth:`_exact`. Raises
+        :class:`SolverError` (as when no candidate of the search passes its check) when no
+        solution is found from q, from q_ref or by the numeric IK: an answer above
+        SOLUTION_TOL is never returned.
+        """
+        p = self._exact(T, q, ref, w)
+        if p is None:
+            err = float(self._polisher.pose_error(T, q)[0])
+            raise SolverError(
+                f"nearest: the closed form's answer reproduces the pose to {err:.2g} only, and no "
+                f"solution within {SOLUTION_TOL:g} (m, rad) was found from it, from q_ref or by the "
+                "numeric IK; please report this pose"
+            )
+        return p
+
+    def _exact(self, T, q, ref, w) -> np.ndarray | None:
+        """Return q, or the nearest solution found from it when q misses T by more than SOLUTION_TOL.
 
         The search's answers pass :meth:`_passes` (1e-9); some (a joint clipped onto its
-        limit after the pose's widening, rows of a misfit arm's ideal closed form) reproduce T
-        only to 1e-12 … 1e-9 by Pinocchio FK (129 of 360 held-out poses near singular ones).
-        Newton within the limits (:meth:`Polisher.polish`) moves such an answer by about its
-        pose error over σ_min(J); q is kept as it is when that does not bring it within
-        SOLUTION_TOL (e.g. three joints on their limits: Newton cannot leave the box).
+        limit after the pose's widening, rows of a misfit arm's ideal closed form, the closed
+        form's rounding near aligned axes) reproduce T only to 1e-12 … 1e-9 by Pinocchio FK
+        (28 of 400 of test_ik_srs_rounded's near-singular draws). Such a q is not a solution:
+        Newton within the limits (:meth:`Polisher.polish`) moves it by about its pose error over
+        σ_min(J); where that stalls above SOLUTION_TOL (joints on their limits with the
+        branch's own solution just outside them), the nearest of the solutions found from it
+        and from q_ref (:func:`planner.ik.srs.exact.nearest_exact`). None when there is none.
+        On NearIK's ideal arm (``band`` False) whose answers are seeds, q polished, else q.
         """
         if self._polisher.pose_error(T, q)[0] <= SOLUTION_TOL:
             return q
         p, _ = self._polisher.polish(T, q)
-        return p if self._solves(T, p) else q
+        if self._solves(T, p):
+            return p
+        if not self.band:
+            return q
+        return exact.nearest_exact(
+            self._polisher,
+            T,
+            q,
+            ref,
+            w,
+            rows=self._ranked_rows(T, ref, w),
+            solves=lambda x: self._solves(T, x),
+            tol=SOLUTION_TOL,
+        )
+
+    def _ranked_rows(self, T, ref, w) -> np.ndarray:
+        """(k, 7): the NumPy search's in-limit candidates, nearest first, at most :data:`_CANDIDATES`."""
+        ps = self.form.setup(T[None])
+        if not ps.exists[0]:
+            return np.zeros((0, 7))
+        pts, at, cells, _ = feasible_cells(self.form, ps, self.lower, self.upper)
+        per = assemble(pts, at, cells)
+        found = search.nearest(self.form, ps, self.lower, self.upper, per, ref, w, ranked=True)
+        return np.array([q for *_, q in found[:_CANDIDATES]]).reshape(-1, 7)
 
     def _nearest(self, T, ref, w, *, window=None):
         """(q, b, ψ) of :meth:`nearest`; ``window`` = (lo, hi) restricts ψ (and skips the descent).
@@ -529,7 +590,8 @@ class SrsIK:
         psi = np.linspace(-math.pi, math.pi, _BAND_SCAN)
         Q = self.form.angles(ps, psi[None], lower=self.lower, upper=self.upper)[0].reshape(-1, 7)
         Q = Q[np.all((Q >= self.lower) & (Q <= self.upper), axis=1)]
-        q0 = self._to_solution(T, found[0])
+        q0 = self._exact(T, found[0], ref, w)
+        q0 = found[0] if q0 is None else q0
         seeds = [q0]
         for j in np.argsort((w * (Q - ref) ** 2).sum(-1)):
             if len(seeds) > _BAND_STARTS:
@@ -636,10 +698,13 @@ class SrsIK:
         return self._replacing(found, kept)
 
     def _solves(self, T, p) -> bool:
-        """Whether p (7,) is a solution of T: Pinocchio FK within SOLUTION_TOL, and :meth:`_passes`."""
-        return bool(
-            self._polisher.pose_error(T, p)[0] <= SOLUTION_TOL and self._passes(T[None], p[None, None])[0, 0]
-        )
+        """Whether p (7,) is a solution of T: within the limits, Pinocchio FK within SOLUTION_TOL.
+
+        (Which implies :meth:`_passes`, whose FK agrees with Pinocchio's to ~1e-15.)
+        """
+        if not bool(np.all((p >= self.lower) & (p <= self.upper))):
+            return False
+        return bool(self._polisher.pose_error(T, p)[0] <= SOLUTION_TOL)
 
     def _band_step(self, T, ref, w, found):
         """(q, b, ψ): ``found`` or, when nearer ref, its step to the band's nearest point (first order).
@@ -701,12 +766,13 @@ class SrsIK:
         restoration of that descent can stall; there it is continued with the undamped one
         (``singular=True``; seen: 1.3e-3 rad nearer, θ4 = 1.7e-11, θ6 = 3e-9, θ1 on its
         limit, joint origins moved by ≤ 5e-10 m). The nearest that is a solution is kept. It
-        starts from ``found`` as nearest would answer it (:meth:`_to_solution`: polished when it
+        starts from ``found`` as nearest would answer it (:meth:`_exact`: polished when it
         misses T by more than SOLUTION_TOL), and compares with that: an answer at 9.8e-10 of
         pose error, polished, was 2.1e-9 farther than the descent from it (9-decimal URDF,
         θ4 = −5.8e-10, θ6 = 3.3e-10).
         """
-        q = self._to_solution(T, found[0])
+        q = self._exact(T, found[0], ref, w)
+        q = found[0] if q is None else q
         p = self._polisher.descend(T, q, ref, weights=w, tol=_BAND_TOL)
         tries = [p]
         if max(self._near) <= search.FAMILY_GAP:
@@ -1189,9 +1255,11 @@ class SrsIK:
 
         def reach(T, q_near, i):
             try:
-                return self._nearest(T, q_near, ones)
+                x, b, t = self._nearest(T, q_near, ones)
             except Unreachable as err:
                 raise Unreachable(f"hand pose {i} of the trajectory: {err}", index=i) from None
+            q_x = self._to_solution(T, x, q_near, ones)  # a solution, as nearest answers
+            return (x, b, t) if q_x is x else self._replacing((x, b, t), q_x)
 
         q[0], b0, t0 = reach(poses[0], ref, 0)
         psi[0], branch[0] = t0, b0
@@ -1270,25 +1338,69 @@ class SrsIK:
         within = ((Q >= self.lower) & (Q <= self.upper)).all(axis=-1)
         return within & (pos <= _FK_TOL + gain_p * defect) & (rot <= _FK_TOL + gain_r * defect)
 
-    def _repaired(self, T: np.ndarray, Q: np.ndarray, strict: np.ndarray, what: str) -> np.ndarray:
+    def _repaired(
+        self, T: np.ndarray, Q: np.ndarray, strict: np.ndarray, what: str, *, final: bool = False
+    ) -> np.ndarray:
         """Return the rows Q (k, 7) that pass :meth:`_passes`, a failing row polished first.
 
         A row that still fails after the polish is dropped when it came from the widened
         limits only (``strict`` False: not a solution within the limits after all), else
-        :meth:`_verified` raises SolverError for it.
+        :meth:`_verified` raises SolverError for it. ``final`` (rows returned as they are:
+        solve, solve_all): a polished row must be a solution (:meth:`_polished`), dropped when
+        it passes :meth:`_passes` but misses SOLUTION_TOL; on an arm SRS only to a misfit every
+        row is made one (:meth:`_exact_rows`). nearest's candidates are not final: its answer
+        is made a solution by :meth:`_to_solution`, which searches further where one stalls.
         """
         ok = self._passes(T[None], Q[None])[0]
-        if ok.all():
+        if not ok.all():
+            keep = []
+            for q, good, inside in zip(Q, ok, strict, strict=True):
+                if not good:
+                    p = self._polished(T, q) if final else None
+                    if p is None:
+                        p, _ = self._polisher.polish(T, q)
+                        if not self._passes(T[None], p[None, None])[0, 0]:
+                            if inside:
+                                self._verified(T, p, what)  # raises SolverError, saying why
+                            continue
+                        if final:  # within 1e-9 but not a solution
+                            continue
+                    q = p
+                keep.append(q)
+            Q = np.array(keep).reshape(-1, 7)
+        return self._exact_rows(T, Q) if final and self._inexact else Q
+
+    def _polished(self, T: np.ndarray, q: np.ndarray) -> np.ndarray | None:
+        """Return q (7,) polished into a solution (:meth:`_solves`), or None.
+
+        Newton within the limits (:meth:`Polisher.polish`), and where that stalls above
+        SOLUTION_TOL the undamped Gauss–Newton of :meth:`Polisher.finish` from its result.
+        """
+        p, _ = self._polisher.polish(T, q)
+        if self._solves(T, p):
+            return p
+        p, _ = self._polisher.finish(T, p)
+        return p if self._solves(T, p) else None
+
+    def _exact_rows(self, T: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """Return the rows of Q (k, 7) (within the limits, passing :meth:`_passes`) made solutions.
+
+        On an arm SRS only to a misfit (``_inexact``) the ideal closed form's rows reproduce T
+        to about the misfit times the arm's size (5e-12 … 1e-11 on pybullet's 11-decimal iiwa
+        14): each row whose error by the check's FK exceeds ½ SOLUTION_TOL is polished
+        (:meth:`_polished`), and dropped where that reaches no solution. The order is kept.
+        """
+        if not len(Q):
             return Q
+        fk = self._fk if self._native is None else self._native.fk
+        F = fk(Q)
+        pos = np.linalg.norm(F[:, :3, 3] - T[:3, 3], axis=-1)
+        err = np.maximum(pos, np.abs(F[:, :3, :3] - T[:3, :3]).max(axis=(-2, -1)))
         keep = []
-        for q, good, exact in zip(Q, ok, strict, strict=True):
-            if not good:
-                q, _ = self._polisher.polish(T, q)
-                if not self._passes(T[None], q[None, None])[0, 0]:
-                    if not exact:
-                        continue
-                    self._verified(T, q, what)  # raises SolverError, saying why
-            keep.append(q)
+        for q, e in zip(Q, err, strict=True):
+            p = q if e <= _HALF_TOL else self._polished(T, q)
+            if p is not None:
+                keep.append(p)
         return np.array(keep).reshape(-1, 7)
 
     def _verified(self, T: np.ndarray, Q: np.ndarray, what: str) -> np.ndarray:

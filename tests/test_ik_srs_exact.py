@@ -1,0 +1,110 @@
+"""Every answer of the closed form on a near-structured SRS arm is a solution (issue 18, family 3).
+
+A *solution* of T is a q within the limits whose FK reproduces T to SOLUTION_TOL = 1e-12
+(docs/closed_forms.md, "What counts as a solution"). The arms: the iiwa 14 in pybullet's form
+(tests/test_ik_srs_rounded.py) with π-constants written to 6, 8 and 11 decimals (6 and 8: a
+NearIK of the ideal SRS arm; 11: SrsIK on the arm itself, misfit 4.9e-12), through
+``planner.ik.analytic``. The poses: configurations with several joints on their limits and
+θ2, θ4 or θ6 within 1e-12 … 1e-6 of 0 (where Newton within the limits can stall short of
+1e-12). The truths: the arm's own Pinocchio FK, the configuration the pose came from (a
+solution), and the numeric IK from q_ref without the closed form (tol 1e-12).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_ik_srs_rounded import iiwa_urdf
+
+import planner as pl
+from planner.errors import NotConverged
+from planner.ik import analytic, solve_numeric
+from planner.ik.srs.solver import SOLUTION_TOL
+
+_ARMS: dict = {}
+
+
+@pytest.fixture(scope="module")
+def rounded_ik(tmp_path_factory):
+    """rounded_ik(digits) → (arm, analytic(arm)) of pybullet's iiwa 14 written with that many decimals."""
+    folder = tmp_path_factory.mktemp("exact_urdfs")
+
+    def make(digits):
+        if digits not in _ARMS:
+            path = folder / f"iiwa_{digits}.urdf"
+            path.write_text(iiwa_urdf(digits))
+            arm = pl.robots.from_urdf(str(path), tip="tool0")
+            _ARMS[digits] = (arm, analytic(arm))
+        return _ARMS[digits]
+
+    return make
+
+
+def pose_error(arm, q, T) -> float:
+    """max(‖Δp‖ [m], max |ΔR_ij|) of q against T by the arm's Pinocchio FK."""
+    F = arm.fk(q)
+    return max(float(np.linalg.norm(F[:3, 3] - T[:3, 3])), float(np.abs(F[:3, :3] - T[:3, :3]).max()))
+
+
+def assert_solution(arm, q, T) -> None:
+    assert pose_error(arm, q, T) <= SOLUTION_TOL
+    assert np.all(q >= arm.lower) and np.all(q <= arm.upper)
+
+
+@st.composite
+def on_limits_near_singular(draw):
+    """(digits, q fractions, the near-singular joints and offsets, q_ref fractions)."""
+    digits = draw(st.sampled_from([6, 8, 11]))
+    u = draw(st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7))
+    bound = draw(st.lists(st.sampled_from([0, 2, 4, 6]), min_size=2, max_size=4, unique=True))
+    for j in bound:  # several joints on a limit
+        u[j] = draw(st.sampled_from([0.0, 1.0]))
+    singular = draw(st.lists(st.sampled_from([1, 3, 5]), min_size=1, max_size=2, unique=True))
+    offsets = {j: draw(st.sampled_from([-1.0, 1.0])) * 10.0 ** -draw(st.floats(6.0, 12.0)) for j in singular}
+    ref = draw(st.lists(st.floats(0.0, 1.0), min_size=7, max_size=7))
+    return digits, u, offsets, ref
+
+
+def _every_answer_is_a_solution(rounded_ik, case) -> None:
+    """The answers of nearest and solve (at the arm angles of q and of the answer) are solutions.
+
+    And nearest is no farther from q_ref than the configuration the pose came from, nor than
+    the numeric IK's answer (+1e-9; both solutions, so no allowance for a pose error).
+    """
+    digits, u, offsets, ref = case
+    arm, ik = rounded_ik(digits)
+    q = arm.lower + np.array(u) * (arm.upper - arm.lower)
+    for j in (1, 3, 5):  # the others at least 0.05 rad from singular
+        q[j] = offsets[j] if j in offsets else math.copysign(max(abs(q[j]), 0.05), q[j])
+    T = arm.fk(q)
+    q_ref = arm.lower + np.array(ref) * (arm.upper - arm.lower)
+    qn = ik.nearest(T, q_ref)
+    assert_solution(arm, qn, T)
+    dn = float(np.linalg.norm(qn - q_ref))
+    assert dn <= float(np.linalg.norm(q - q_ref)) + 1e-9
+    for x in (q, qn):
+        for row in ik.solve(T, ik.arm_angle(x)[0]):
+            assert_solution(arm, row, T)
+    try:
+        qm = solve_numeric(arm, T, q_ref, closed_form=False, tol=1e-12)
+    except NotConverged:  # no numeric answer to compare with
+        return
+    assert_solution(arm, qm, T)
+    assert dn <= float(np.linalg.norm(qm - q_ref)) + 1e-9
+
+
+@settings(derandomize=True, deadline=None, max_examples=40)
+@given(on_limits_near_singular())
+def test_every_answer_is_a_solution(rounded_ik, case):
+    """40 draws (:func:`_every_answer_is_a_solution`)."""
+    _every_answer_is_a_solution(rounded_ik, case)
+
+
+@pytest.mark.slow
+@settings(derandomize=True, deadline=None, max_examples=300)
+@given(on_limits_near_singular())
+def test_every_answer_is_a_solution_300(rounded_ik, case):
+    """The same over 300 draws."""
+    _every_answer_is_a_solution(rounded_ik, case)
