@@ -108,8 +108,10 @@ class SrsIK:
     posture θ3 = 0. Branch b (0…7) is ``BRANCHES[b]`` = (GC2, GC4, GC6), the signs of the
     shoulder, elbow and wrist. Angles in radians, lengths in metres, poses (4, 4) in the
     arm's base frame; every returned configuration is within the limits and reproduces
-    its pose by forward kinematics to 1e-9; ``nearest``'s answer is polished to a solution,
-    :data:`SOLUTION_TOL` = 1e-12, where Newton within the limits reaches one.
+    its pose by forward kinematics to 1e-9; every answer of ``nearest`` and ``follow``, every
+    row that needed a polish, and on an arm SRS only to a misfit every row of ``solve``,
+    ``solve_all`` and ``solve_batch``, is a solution: :data:`SOLUTION_TOL` = 1e-12 by
+    Pinocchio FK (docs/closed_forms.md, "What counts as a solution").
 
     The search runs compiled (:mod:`planner.ik.srs.native`, ``srs_search.c``) when the C
     library is available, else in NumPy (the same candidates; the tests hold the two
@@ -417,7 +419,12 @@ class SrsIK:
         pose fixing only θ1 + θ3 + θ5 + θ7) also the members of that family nearest q_ref,
         settled on the FK; a candidate that fails its check even polished gives way to the
         next, and when none passes, to those members and the local solve from q_ref.
-        Raises :class:`Unreachable` when the pose has no solution within the limits.
+        The answer is a solution (SOLUTION_TOL = 1e-12 by Pinocchio FK, within the limits):
+        where the search's answer misses that and Newton within the limits stalls, the
+        nearest solution found from it, from q_ref, by the numeric IK or from the search's
+        next candidates (:meth:`_exact`). Raises :class:`Unreachable` when the pose has no
+        solution within the limits, :class:`SolverError` when no candidate passes its check
+        or none is made a solution.
 
         ``margin`` [rad] ≥ 0 keeps every joint at least that far inside its limits: the same
         search on the arm with every range shrunk by ``margin`` at both ends (:meth:`_shrunk`);
@@ -1344,8 +1351,11 @@ class SrsIK:
         """Return the rows Q (k, 7) that pass :meth:`_passes`, a failing row polished first.
 
         A row that still fails after the polish is dropped when it came from the widened
-        limits only (``strict`` False: not a solution within the limits after all), else
-        :meth:`_verified` raises SolverError for it. ``final`` (rows returned as they are:
+        limits only (``strict`` False: not a solution within the limits after all) or on
+        NearIK's ideal arm (``band`` False: its poses are another arm's, which it may reach
+        within its limits only approximately; seen at θ2 = θ4 = −1e-8 on pybullet's 6-decimal
+        iiwa 14, rows at 2.7e-8 after the polish), else :meth:`_verified` raises SolverError
+        for it. ``final`` (rows returned as they are:
         solve, solve_all): a polished row must be a solution (:meth:`_polished`), dropped when
         it passes :meth:`_passes` but misses SOLUTION_TOL; on an arm SRS only to a misfit every
         row is made one (:meth:`_exact_rows`). nearest's candidates are not final: its answer
@@ -1360,7 +1370,7 @@ class SrsIK:
                     if p is None:
                         p, _ = self._polisher.polish(T, q)
                         if not self._passes(T[None], p[None, None])[0, 0]:
-                            if inside:
+                            if inside and self.band:
                                 self._verified(T, p, what)  # raises SolverError, saying why
                             continue
                         if final:  # within 1e-9 but not a solution
