@@ -1397,21 +1397,31 @@ class SrsIK:
 
         On an arm SRS only to a misfit (``_inexact``) the ideal closed form's rows reproduce T
         to about the misfit times the arm's size (5e-12 … 1e-11 on pybullet's 11-decimal iiwa
-        14): each row whose error by the check's FK exceeds ½ SOLUTION_TOL is polished
-        (:meth:`_polished`), and dropped where that reaches no solution. The order is kept.
+        14): each row whose error by the check's FK (:meth:`_errors`) exceeds ½ SOLUTION_TOL
+        is polished by Newton within the limits, and checked again; one still above it is
+        polished by :meth:`_polished` (Pinocchio's check) and dropped where that reaches no
+        solution. The order is kept.
         """
         if not len(Q):
             return Q
-        fk = self._fk if self._native is None else self._native.fk
-        F = fk(Q)
+        out = Q.copy()
+        fix = np.flatnonzero(self._errors(T, Q) > _HALF_TOL)
+        for i in fix:
+            out[i] = self._polisher.polish(T, Q[i])[0]
+        keep = np.ones(len(Q), dtype=bool)
+        if len(fix):
+            for i in fix[self._errors(T, out[fix]) > _HALF_TOL]:
+                p = self._polished(T, Q[i])
+                keep[i] = p is not None
+                if p is not None:
+                    out[i] = p
+        return out[keep]
+
+    def _errors(self, T: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """(k,) max(‖Δp‖ [m], max |ΔR_ij|) of the rows Q (k, 7) by the check's FK (the arm's placements)."""
+        F = (self._fk if self._native is None else self._native.fk)(Q)
         pos = np.linalg.norm(F[:, :3, 3] - T[:3, 3], axis=-1)
-        err = np.maximum(pos, np.abs(F[:, :3, :3] - T[:3, :3]).max(axis=(-2, -1)))
-        keep = []
-        for q, e in zip(Q, err, strict=True):
-            p = q if e <= _HALF_TOL else self._polished(T, q)
-            if p is not None:
-                keep.append(p)
-        return np.array(keep).reshape(-1, 7)
+        return np.maximum(pos, np.abs(F[:, :3, :3] - T[:3, :3]).max(axis=(-2, -1)))
 
     def _verified(self, T: np.ndarray, Q: np.ndarray, what: str) -> np.ndarray:
         """Return Q unchanged when every row passes :meth:`_passes` for pose T, else raise SolverError."""
