@@ -129,3 +129,26 @@ def test_near_ik_known_miss(rounded_ik):
     qn = ik.nearest(T, arm.lower)
     assert_solution(arm, qn, T)
     assert np.linalg.norm(qn - arm.lower) <= np.linalg.norm(q - arm.lower) + 1e-9
+
+
+def test_misfit_rows_and_samples_are_solutions(rounded_ik):
+    """On the 11-decimal file (SrsIK, misfit 4.9e-12) solve_all, solve_batch and follow answer solutions.
+
+    Before, every row of the ideal closed form reproduced its pose to 5e-12 … 1e-11 only.
+    """
+    arm, ik = rounded_ik(11)
+    assert isinstance(ik, SrsIK) and ik.params.misfit > 1e-12
+    rng = np.random.default_rng(11)
+    Q = rng.uniform(arm.lower, arm.upper, size=(12, 7))
+    Ts = np.array([arm.fk(q) for q in Q])
+    for T in Ts[:4]:
+        for row in ik.solve_all(T, per_interval=3):
+            assert_solution(arm, row, T)
+    rows, ok = ik.solve_batch(Ts, np.array([ik.arm_angle(q)[0] for q in Q]))
+    assert ok.any(axis=1).all()  # each pose's own arm angle has a solution: q's
+    for i, b in zip(*np.nonzero(ok), strict=True):
+        assert_solution(arm, rows[i, b], Ts[i])
+    path = [arm.fk(Q[0] + s * (Q[1] - Q[0])) for s in np.linspace(0.0, 1.0, 6)]
+    traj = ik.follow(np.array(path), q0=Q[0])
+    for q, T in zip(traj.q, path, strict=True):
+        assert_solution(arm, q, T)
