@@ -309,3 +309,52 @@ def test_solve_and_intervals_at_q4_within_1e_6_of_zero(q4_zero_arms, digits, u, 
     q = arm.lower + np.array(u) * (arm.upper - arm.lower)
     q[3] = -(10.0**gap)
     _check_at_own_q7(arm, ik, q)
+
+
+def test_every_joint_on_its_lower_limit_with_q4_next_to_zero(q4_zero_arms):
+    """Every joint on its lower limit, q4 = −1e-6: solve(fk(q), q7) was empty on both decimals.
+
+    The ideal arm's row of q's branch there has q3 + q5 split 0.021 rad off q's (q5 beyond its
+    limit; 8 decimals) or no arm plane at all (6 decimals: |cos ψ| = 2.4, joint 5's axis passing
+    the shoulder at w4x ~ q4); with 6 decimals intervals(T) also left q7's lower limit out (the
+    ideal arm's interval there lies 5.7e-6 … 1.4e-5 below it).
+    """
+    for digits in (6, 8):
+        arm, ik = q4_zero_arms[digits]
+        q = arm.lower.copy()
+        q[3] = -1e-6
+        _check_at_own_q7(arm, ik, q)
+        rows = ik.solve(arm.fk(q), q[6])
+        assert np.abs(rows - q).max(axis=1).min() <= _SAME  # q itself, every joint on its limit
+
+
+@st.composite
+def on_limits_q4_near_zero(draw):
+    """(digits, q): each joint on its lower or upper limit or inside, q4 at 0 or 1e-12 … 1e-6 below it."""
+    digits = draw(st.sampled_from([6, 8]))
+    where = draw(st.lists(st.sampled_from(["lower", "upper", "inside"]), min_size=7, max_size=7))
+    inside = draw(st.lists(st.floats(0.01, 0.99), min_size=7, max_size=7))
+    u = np.array([{"lower": 0.0, "upper": 1.0}.get(w, x) for w, x in zip(where, inside, strict=True)])
+    q4 = draw(st.one_of(st.just(0.0), st.floats(-12.0, -6.0).map(lambda e: -(10.0**e))))
+    return digits, u, q4
+
+
+@settings(
+    derandomize=True,
+    deadline=None,
+    max_examples=40,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
+@given(case=on_limits_q4_near_zero())
+def test_joints_on_their_limits_with_q4_next_to_zero(q4_zero_arms, case):
+    """Joints on their limits, q4 within 0 … 1e-6 of pybullet's limit 0, both decimals.
+
+    On main solve(fk(q), q7) was empty on 44 of 100 such seeds (30 of 57 with 6 decimals, 14 of
+    43 with 8) and intervals(T) left q7 out on 38. Truths: q (a solution at its own q7), the
+    arm's own FK for every row (1e-12) and its limits.
+    """
+    digits, u, q4 = case
+    arm, ik = q4_zero_arms[digits]
+    q = arm.lower + u * (arm.upper - arm.lower)
+    q[3] = q4
+    _check_at_own_q7(arm, ik, q)

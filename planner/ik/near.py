@@ -118,6 +118,7 @@ _FEASIBLE_REACH = 1e-6  # rad: with no ideal row at or beside t, the nearest fea
 _FEASIBLE_GAIN = 1000.0  # ... or this times the deviation seeds solve (_nearest_feasible)
 _FOLD_SAME = 1e-4  # rad: a row beside t this close to one at t is that one
 _SPLIT_SLACK = 1e-6  # rad: a re-split's q_a + q_b this far from the row's (clipped into both ranges)
+_BRANCH_SAME = 0.1  # rad: an unchecked branch this near an answer (its pairs by their sums) is that one's
 _PANDA_PAIRS = ((0, 1, 2), (2, 3, 4))  # (a, m, b): the Panda's axes a and b coincide where q_m = 0
 _SPLITS_TRIED = 12  # at most this many splits of an aligned pair finished for nearest (_split_roots)
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
@@ -148,6 +149,13 @@ def _apart(rows: np.ndarray, known: np.ndarray, tol: float) -> np.ndarray:
         return rows
     gap = np.abs(rows[:, None, :] - known[None, :, :]).max(axis=2).min(axis=1)
     return rows[gap > tol]
+
+
+def _turned(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Return q (7,), every angle at its 2π shift nearest [lower, upper] (not clipped) [rad]."""
+    up = lower + np.mod(q - lower, 2.0 * math.pi)  # in [lower, lower + 2π)
+    down = up - 2.0 * math.pi
+    return np.where((up > upper) & (lower - down < up - upper), down, up)
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -529,7 +537,9 @@ class NearIK:
         mask[self._hold] = True
         return mask
 
-    def _polish_row(self, T: np.ndarray, q: np.ndarray, *, hold: bool = True) -> tuple[np.ndarray, bool]:
+    def _polish_row(
+        self, T: np.ndarray, q: np.ndarray, *, hold: bool = True, resplit: bool = True
+    ) -> tuple[np.ndarray, bool]:
         """Return a row q (7,) polished on the arm and whether it passes the check.
 
         Newton first (the parameter joint held with ``hold``); where it stalls short of the
@@ -538,7 +548,8 @@ class NearIK:
         q2 within ~1e-7 of 0 on an arm 1e-8 off its structure: σ_min(J) ~ |q2|) Newton's
         damping λ ≥ 1e-12 shrinks the step along the near-null direction by σ²/(σ² + λ) and the
         polish stops at ‖e‖ ~ 1e-9, though a solution lies one undamped step away. Where that
-        fails too at the Panda's shoulder (or q4 = 0), the row re-split (:meth:`_resplit`).
+        fails too at the Panda's shoulder (or q4 = 0), the row re-split (:meth:`_resplit`), with
+        ``resplit`` (its ~80 splits, each finished: ~0.2 s where none passes).
         """
         held = self._hold if hold else None
         p, err = self._polisher.polish(T, q, hold=held)
@@ -548,8 +559,8 @@ class NearIK:
             return p, False
         mask = self._held_mask() if hold else None
         p, _ = self._polisher.finish(T, p, held=mask)
-        if self._passes(T, p[None])[0]:
-            return p, True
+        if self._passes(T, p[None])[0] or not resplit:
+            return p, bool(self._passes(T, p[None])[0])
         root = self._resplit(T, q, mask)
         return (p, False) if root is None else (root, True)
 
@@ -581,23 +592,29 @@ class NearIK:
         """
         if self.structure != "panda":
             return []
+        return [
+            x
+            for a, mid, b in _PANDA_PAIRS
+            if abs(math.sin(q[mid])) <= _ALIGNED_BAND
+            for x in self._pair_splits(q, a, b)
+        ]
+
+    def _pair_splits(self, q: np.ndarray, a: int, b: int) -> list[np.ndarray]:
+        """Return q (7,) with q_a + q_b re-split into both ranges, nearest q's first (:meth:`_splits`)."""
         lo, hi = self.lower, self.upper
+        splits = []
+        for total in q[a] + q[b] + np.array([0.0, -2.0 * math.pi, 2.0 * math.pi]):
+            firsts = np.concatenate([np.linspace(lo[a], hi[a], _GRID), [total - hi[b], total - lo[b]]])
+            for first in firsts:
+                qa = min(max(first, lo[a]), hi[a])
+                qb = min(max(total - qa, lo[b]), hi[b])
+                if abs(qa + qb - total) <= _SPLIT_SLACK:  # (a sum at the corner of both limits: clipped)
+                    splits.append((abs(qa - q[a]) + abs(total - q[a] - q[b]), qa, qb))
         out = []
-        for a, mid, b in _PANDA_PAIRS:
-            if abs(math.sin(q[mid])) > _ALIGNED_BAND:
-                continue
-            splits = []
-            for total in q[a] + q[b] + np.array([0.0, -2.0 * math.pi, 2.0 * math.pi]):
-                firsts = np.concatenate([np.linspace(lo[a], hi[a], _GRID), [total - hi[b], total - lo[b]]])
-                for first in firsts:
-                    qa = min(max(first, lo[a]), hi[a])
-                    qb = min(max(total - qa, lo[b]), hi[b])
-                    if abs(qa + qb - total) <= _SPLIT_SLACK:  # (a sum at the corner of both limits: clipped)
-                        splits.append((abs(qa - q[a]) + abs(total - q[a] - q[b]), qa, qb))
-            for _gap, qa, qb in sorted(splits):
-                x = q.copy()
-                x[a], x[b] = qa, qb
-                out.append(x)
+        for _gap, qa, qb in sorted(splits):
+            x = q.copy()
+            x[a], x[b] = qa, qb
+            out.append(x)
         return out
 
     def _split_roots(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> list[np.ndarray]:
@@ -671,7 +688,8 @@ class NearIK:
         """Return the real arm's solutions at redundancy parameter t: (k, 7).
 
         The ideal arm's rows at t, each polished (θ1 / q7 held at t; for the SRS arm angle,
-        the minimum-norm Newton from the ideal row), kept when they pass the check.
+        the minimum-norm Newton from the ideal row), kept when they pass the check; on the
+        Panda with q4 near 0 also its unchecked branches, re-split (:meth:`_unchecked`).
         """
         T = _pose(T)
         rows = self.ideal.solve(T, t)
@@ -685,7 +703,105 @@ class NearIK:
                 more = np.zeros((0, 7))
             more = _apart(more, rows, _SAME)  # those the ideal arm has too were polished already
             out = self._polished(T, np.concatenate([out, more]), thorough=True) if len(more) else out
+        more = self._with_unchecked(T, float(t), out)
+        return self._polished(T, np.concatenate([out, [p for _b, p in more]])) if more else out
+
+    def _with_unchecked(self, T: np.ndarray, t: float, out: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """Return (branch, row) polished from :meth:`_unchecked`'s seeds beside solve's ``out`` (k, 7) at t.
+
+        Each seed polished and finished (:meth:`_polish_row` without its re-split); where neither
+        ``out`` nor those give a row, each also re-split (the real arm's roots lie at isolated
+        splits of the pair, which the seed's split need not reach; ~0.1 … 0.7 s per seed with none).
+        """
+        seeds: list[tuple[int, np.ndarray]] = []
+        for b, x in self._unchecked(T[None], np.array([t]), [out])[0]:  # (ψ's two signs: often one row)
+            if all(np.abs(x - y).max() > _SAME for _c, y in seeds):
+                seeds.append((b, x))
+        found: list[tuple[int, np.ndarray]] = []
+        for resplit in (False, True):
+            if found or (resplit and len(out)):
+                break
+            for b, x in seeds:
+                p, good = self._polish_row(T, x, resplit=resplit)
+                found += [(b, p)] if good else []
+        return found
+
+    def _unchecked(self, Ts: np.ndarray, ts: np.ndarray, known: list[np.ndarray]) -> list[list]:
+        """Per pose, [(branch, seed)]: the ideal Panda's branches with q4 near 0, re-split into the limits.
+
+        The ideal arm's eight branches at q7 = ts[i] unchecked (:func:`planner.ik.panda.closed_form.branches`:
+        the arm plane clamped, limits not applied) where the triangle closes (m_reach ≥ 0) and q4
+        lies within :data:`_ALIGNED_BAND` of 0 (axes 3 and 5 nearly coincide: pybullet's Panda,
+        q4's upper limit 0; poses screened first by q4 from |W| alone): each aligned pair's sum
+        (q3 + q5, and q1 + q3 where q2 is near 0 too) re-split into both ranges (the split nearest
+        the row's, :meth:`_pair_splits`), the other angles at their 2π shift nearest the limits
+        and clipped (none beyond them by more than :data:`_WIDEN_CAP`), q7 at ts[i]; those not
+        within :data:`_BRANCH_SAME` of a row of ``known[i]`` (k, 7) (the pairs compared by their
+        sums, modulo 2π). There the ideal arm's split is set by its own distance from alignment
+        and the real arm's by its deviation δ (8 decimals, q4 = −1e-6: 0.021 rad apart), and the
+        arm plane, cos ψ = −w4y (Ŵ·z6)/(w4x |h|) with w4x ~ q4 (joint 5's axis through the
+        shoulder at q4 = 0), by a δ-sized numerator (6 decimals: |cos ψ| = 2.4, no plane): the
+        ideal row lies beyond a pair joint's limit or does not exist where the real one is inside
+        at q7 (every joint on its lower limit, q4 = −1e-6: solve was empty on both decimals).
+        Empty lists for the other structures.
+        """
+        out: list[list] = [[] for _ in ts]
+        if self.structure != "panda":
+            return out
+        from planner.ik.panda.closed_form import branches, constants, flange
+
+        p, lo, hi = self.ideal.params, self.lower, self.upper
+        R7, P7 = flange(p, Ts)
+        # the screen (branches costs ~0.3 ms): q4 = φ4 ± acos((|W|² − K)/(2 R4)) at q7 = ts (step 3)
+        K, R4, phi4 = constants(p)
+        c7, s7 = np.cos(ts)[:, None], np.sin(ts)[:, None]
+        W = P7 - p.a7 * (c7 * R7[:, :, 0] - s7 * R7[:, :, 1])
+        bend = np.arccos(np.clip((np.einsum("ij,ij->i", W, W) - K) / (2.0 * R4), -1.0, 1.0))
+        near = (np.abs(np.sin(phi4 + np.stack([bend, -bend], axis=1))) <= _ALIGNED_BAND).any(axis=1)
+        if not near.any():
+            return out
+        screened = np.flatnonzero(near)
+        Q, m_reach, _ = branches(p, R7[screened], P7[screened], ts[screened])
+        rows = (m_reach >= 0.0) & (np.abs(np.sin(Q[..., 3])) <= _ALIGNED_BAND)
+        for k, b in zip(*np.nonzero(rows), strict=True):
+            i = int(screened[k])
+            x = _turned(Q[k, b], lo, hi)
+            y = np.clip(x, lo, hi)
+            if np.abs(x - y).max() > _WIDEN_CAP:  # (the pair joints follow from their sums below)
+                pairs = [(a, c) for a, m, c in _PANDA_PAIRS if abs(math.sin(x[m])) <= _ALIGNED_BAND]
+                far = np.abs(x - y) > _WIDEN_CAP
+                far[[j for pair in pairs for j in pair]] = False
+                if far.any():
+                    continue
+            seed, sums = y.copy(), []
+            for a, m, c in _PANDA_PAIRS:
+                if abs(math.sin(x[m])) <= _ALIGNED_BAND:
+                    z = seed.copy()
+                    z[a], z[c] = x[a], x[c]
+                    splits = self._pair_splits(z, a, c)
+                    if not splits:
+                        break
+                    seed = splits[0]
+                    sums.append((a, c, x[a] + x[c]))
+            else:
+                seed[6] = ts[i]
+                if not self._represented(seed, sums, known[i]):
+                    out[i].append((int(b), seed))
         return out
+
+    @staticmethod
+    def _represented(seed: np.ndarray, sums: list, rows: np.ndarray) -> bool:
+        """Return whether a row of ``rows`` (k, 7) is within :data:`_BRANCH_SAME` of seed (pairs: sums)."""
+        if not len(rows):
+            return False
+        keep = np.ones(7, dtype=bool)
+        gap = np.zeros(len(rows))
+        for a, c, total in sums:
+            keep[[a, c]] = False
+            turn = np.remainder(rows[:, a] + rows[:, c] - total + math.pi, 2.0 * math.pi) - math.pi
+            gap = np.maximum(gap, np.abs(turn))
+        gap = np.maximum(gap, np.abs(rows[:, keep] - seed[keep]).max(axis=1))
+        return bool((gap <= _BRANCH_SAME).any())
 
     def _across_fold(self, T: np.ndarray, t, rows: np.ndarray) -> np.ndarray:
         """Return the ideal arm's rows just beside t that it has not at t, the parameter set to t: (k, 7).
@@ -794,6 +910,10 @@ class NearIK:
                 p, good = self._polish_row(Ts[i], x)
                 if good:
                     ok[i, b], q[i, b] = True, p
+        for i in np.flatnonzero(~ok.all(axis=1)):  # the Panda at an aligned pair: as solve
+            for b, p in self._with_unchecked(Ts[i], float(ts[i]), q[i][ok[i]]):
+                if not ok[i, b]:
+                    ok[i, b], q[i, b] = True, p
         q[~ok] = np.nan
         return q, ok
 
@@ -812,10 +932,15 @@ class NearIK:
         an interval is narrower than that. On a Panda whose q4 upper limit is 0 (pybullet's),
         with q4 within 1e-6 of it, the ideal arm's interval near the seed's q7 was 1e-9 … 2e-6
         wide and left that q7 out by up to 7 δ (39 of 200 seeds with 6 decimals, 25 of 200
-        with 8).
+        with 8). There the intervals are the widened ideal arm's (:meth:`_widened`, every range
+        min(32 δ, 0.05) longer at both ends: its feasible set contains the ideal arm's): a real
+        solution with joints on their limits can have its ideal counterpart only beyond them
+        (6 decimals, every joint on its lower limit, q4 = −1e-6: the ideal arm's interval there
+        lies 5.7e-6 … 1.4e-5 below q7's lower limit, with q4 beyond its limit 0).
         """
         T = _pose(T)
-        ivs = self.ideal.intervals(T, branch=branch)
+        wide = None if self._hold is None else self._widened()
+        ivs = (self.ideal if wide is None else wide).intervals(T, branch=branch)
         pulled = None if ivs else self._within_reach(T, most=self._reach_slack)
         if pulled is not None:
             ivs = self.ideal.intervals(pulled, branch=branch)
@@ -824,12 +949,14 @@ class NearIK:
     def _padded(self, ivs) -> list[tuple[float, float]]:
         """Return the intervals [(lo, hi)] widened by the fold step within the parameter joint's limits.
 
-        Overlapping ones merged; unchanged for the SRS arm angle (not a joint; :meth:`intervals`).
+        Overlapping ones merged, those beyond the limits by more than the step dropped; unchanged
+        for the SRS arm angle (not a joint; :meth:`intervals`).
         """
         if self._hold is None or not ivs:
             return list(ivs)
         eps, bottom, top = self._fold_step(), self.lower[self._hold], self.upper[self._hold]
-        return merge_intervals((float(max(lo - eps, bottom)), float(min(hi + eps, top))) for lo, hi in ivs)
+        padded = ((float(max(lo - eps, bottom)), float(min(hi + eps, top))) for lo, hi in ivs)
+        return merge_intervals(iv for iv in padded if iv[0] <= iv[1])
 
     def branch_intervals(self, T) -> list[ApproximateIntervals]:
         """Per branch, the ideal arm's intervals, marked approximate (SRS arms only).
