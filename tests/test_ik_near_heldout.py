@@ -16,6 +16,7 @@ from hypothesis import given
 from test_ik_near_rounded import pose_error, rounded  # noqa: F401 (the fixture)
 from test_ik_near_singular_pairs import both_pairs, multistart
 
+import planner as pl
 from planner.ik import analytic
 
 
@@ -96,3 +97,42 @@ def test_descend_band_keeps_a_solution_no_farther(rounded, case):  # noqa: F811
     assert np.all(p >= lo) and np.all(p <= hi)
     assert pose_error(arm, p, T) <= max(5e-13, pose_error(arm, q, T))
     assert np.linalg.norm(p - q_ref) <= np.linalg.norm(q - q_ref)
+
+
+def converged(arm, ik, T, start, q_ref, *, rounds: int = 40) -> float:
+    """Return ‖x − q_ref‖ of the numeric IK's answer from start, descended until a round gains nothing.
+
+    A round is :meth:`Polisher.descend_flat` then :meth:`Polisher.descend`, each step kept where
+    it is nearer and passes NearIK's check (FK to 1e-12 within the limits), as in
+    :func:`multistart`, but until it stops (the multistart's three rounds stop short where the
+    descents creep).
+    """
+    y = pl.ik.solve_numeric(arm, T, start, closed_form=False, tol=1e-12)
+    for _ in range(rounds):
+        before = float(np.linalg.norm(y - q_ref))
+        for step in (ik._polisher.descend_flat, ik._polisher.descend):
+            x = step(T, y, q_ref, tol=5e-13)
+            if np.linalg.norm(x - q_ref) < np.linalg.norm(y - q_ref) and ik._passes(T, x[None])[0]:
+                y = x
+        if not float(np.linalg.norm(y - q_ref)) < before:
+            break
+    assert np.all(y >= arm.lower) and np.all(y <= arm.upper) and pose_error(arm, y, T) <= 1e-12
+    return float(np.linalg.norm(y - q_ref))
+
+
+def test_flat_descent_creeping_to_a_bound_goes_on(iiwa14):
+    """The rtb iiwa 14, shoulder triple aligned (θ2 = −1e-10, θ4 = 0), θ5 on its limit (held-out 959595/77).
+
+    nearest answered 0.0141557255: the flat descent's four rounds each still gained 1e-6 … 1e-5
+    rad, and the descent from q goes on to 0.0141390022 in eight (θ5 on its bound), which
+    the multistart's three rounds did not reach either (0.0141556227).
+    """
+    ik = analytic(iiwa14)
+    q = np.array([-1.517234508394769, -1e-10, 1.4573400471427114, -0.0, -2.9668, -1.8261309195369513,
+                  -2.132095388277213])  # fmt: skip
+    q_ref = np.array([-1.5197456019245015, 0.004087447535075799, 1.4501216002603212, -0.008445151524363308,
+                      -2.9668, -1.8214460310765426, -2.126344491263928])  # fmt: skip
+    T = iiwa14.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= iiwa14.lower) and np.all(s <= iiwa14.upper) and pose_error(iiwa14, s, T) <= 1e-12
+    assert np.linalg.norm(s - q_ref) <= converged(iiwa14, ik, T, q, q_ref) + 1e-9

@@ -139,7 +139,8 @@ _LANDED = 6  # at most this many distinct landings are solved (_landed) ...
 _LANDED_TRIED = 16  # ... of at most this many tried
 _PAIR_SEEDS = 4  # at most this many members of the pair families seed the reduced iteration (_pair_members)
 _FLAT_STARTS = 3  # the nearest this many distinct answers are descended over flat sets (_flattened)
-_FLAT_ROUNDS = 4  # rounds of the flat descent and the descent from the aligned answer (_flattened)
+_FLAT_ROUNDS = 4  # rounds of the flat descent and the descent from the aligned answer (_flattened) ...
+_FLAT_MORE = 16  # ... and for the nearest of those next to a bound, while each round brings it nearer
 _PAIR_SCREEN = 1e-2  # rad: _pair_extremes sets up the pose only where θ2 or θ6 can come this near 0
 
 
@@ -1168,25 +1169,35 @@ class NearIK:
             if numeric is not None and all(np.abs(numeric - t).max() > _FOLD_SAME for t in tops):
                 tops.append(numeric)
             best = min((self._flattened(T, x, ref, w) for x in tops), key=lambda x: _dist(x, ref, w))
+            if self._near_bound(best):  # creeping toward an arc's end on a bound: more rounds
+                best = self._flattened(T, best, ref, w, rounds=_FLAT_MORE)
             return self._banded(T, self._settled(T, best, ref, w, doubtful=True), ref, w)
         return self._numeric(T, ref, w)
 
-    def _flattened(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
+    def _flattened(
+        self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w, *, rounds: int = _FLAT_ROUNDS
+    ) -> np.ndarray:
         """Return q, or its descent over a flat solution set toward ref when that passes and is nearer.
 
         SRS arms near aligned axes (:func:`aligned_sets`) or a singular configuration
         (:meth:`_singularity` < 1e-2: θ2 = θ6 = 0 with the elbow bent, where the descent from the
         local solve stopped 0.32 rad short on a 6-decimal iiwa) only: there J can be rank-deficient
         (σ_min ~ 1e-18 σ_max at the 8-decimal iiwa's corner), the solutions near q more than a
-        curve, and the one-dimensional descents stop 1e-6 … 2e-3 rad short. Up to
-        :data:`_FLAT_ROUNDS` rounds of :meth:`Polisher.descend_flat` then :meth:`Polisher.descend`,
-        each kept when it passes the check (:meth:`_passes`) and is nearer.
+        curve, and the one-dimensional descents stop 1e-6 … 2e-3 rad short. Up to ``rounds``
+        rounds of :meth:`Polisher.descend_flat` then :meth:`Polisher.descend`, each kept when it
+        passes the check (:meth:`_passes`) and is nearer, until a round brings q no nearer.
+        :meth:`nearest` gives its nearest answer after :data:`_FLAT_ROUNDS`, where it lies next to
+        a bound (:meth:`_near_bound`), up to :data:`_FLAT_MORE` more: at the stretched elbow's
+        reach the solutions to 5e-13 are a sliver along which each round creeps toward the arc's
+        end (the rtb iiwa, shoulder triple aligned, θ5 on its limit, held-out seed 959595 pose
+        77: 1e-6 … 1e-5 rad of distance per round for 8 rounds, the 4th 1.7e-5 short of the end
+        on θ5's bound, where :meth:`_settled` does not move it).
         """
         if self.structure != "srs":
             return q
         if not aligned_sets(q, self._small) and not self._singularity(T, q) < _SINGULAR:
             return q
-        for _ in range(_FLAT_ROUNDS):
+        for _ in range(rounds):
             start = _dist(q, ref, w)
             for step in (self._polisher.descend_flat, self._polisher.descend):
                 p = step(T, q, ref, weights=w, tol=_POLISHED_TOL)
@@ -1208,14 +1219,17 @@ class NearIK:
         where the descent stalls farther (6e-3 rad from the arc's end at the iiwa's aligned
         corner).
         """
-        gap = np.minimum(q - self.lower, self.upper - q)
-        near = bool(np.any((gap > _ON_BOUND) & (gap < _SETTLE_NEAR)))
-        if not near and not (doubtful and self._singularity(T, q) < _SINGULAR):
+        if not self._near_bound(q) and not (doubtful and self._singularity(T, q) < _SINGULAR):
             return q
         p = self._polisher.settle(T, q, ref, weights=w, tol=0.1 * POSE_TOL)
         if _dist(p, ref, w) < _dist(q, ref, w) and self._passes(T, p[None])[0]:
             return p
         return q
+
+    def _near_bound(self, q: np.ndarray) -> bool:
+        """Return whether a joint of q (7,) lies within :data:`_SETTLE_NEAR` of a bound, not on it."""
+        gap = np.minimum(q - self.lower, self.upper - q)
+        return bool(np.any((gap > _ON_BOUND) & (gap < _SETTLE_NEAR)))
 
     def _banded(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
         """Return q, or q moved across its tolerance band toward ref when that passes and is nearer.
