@@ -136,3 +136,24 @@ def test_flat_descent_creeping_to_a_bound_goes_on(iiwa14):
     s = ik.nearest(T, q_ref)
     assert np.all(s >= iiwa14.lower) and np.all(s <= iiwa14.upper) and pose_error(iiwa14, s, T) <= 1e-12
     assert np.linalg.norm(s - q_ref) <= converged(iiwa14, ik, T, q, q_ref) + 1e-9
+
+
+def test_nearest_reduced_solution_flattened_without_the_slide(rounded):  # noqa: F811
+    """6-decimal iiwa at the aligned corner (θ2 = 1e-8, θ4 = θ6 = 1e-6; held-out 959595, pose 9).
+
+    nearest answered 2.7584, the multistart 2.7325 (from the run's random start 4, below): the
+    nearest reduced solution (2.9932 from q_ref), slid along its curve, ended in a farther basin
+    (2.9656, flattened 2.9646), while the solutions there are numerically a sheet (σ₆(J) ~ 7e-13
+    σ₁), over which the flat descent from the same point reaches 2.6948.
+    """
+    arm, ik = rounded(6, 0.0, 0)
+    q = np.array([-2.522990177609057, 1e-08, 0.0450739833051661, 1e-06, 1.6519040201481854, 1e-06,
+                  0.4578205019224497])  # fmt: skip
+    q_ref = np.array([-1.1797229363442183, -0.6994245757558835, -2.260837987982497, -0.6931651884851222,
+                      -0.6844395506087251, 1.2301471957643768, 1.6314383520192766])  # fmt: skip
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper) and pose_error(arm, s, T) <= 1e-12
+    start = np.array([-0.6925577148936224, 0.8841845262304933, -1.1854902742839954, -0.2944105786476412,
+                      0.8744407011905744, -0.8106050837276695, 0.4129154286423713])  # fmt: skip
+    assert np.linalg.norm(s - q_ref) <= multistart(arm, ik, T, q, q_ref, start[None])[0] + 1e-9

@@ -40,9 +40,11 @@ farther from every structure get the numeric IK (:func:`planner.ik.solve_numeric
 
 Intervals are the ideal arm's (:class:`ApproximateIntervals`, ``approximate`` True): the
 real arm's feasible set differs from them by about the solutions' motion ‖J⁺‖ η, near the
-interval ends; where the parameter is a joint angle (θ1, q7) each is widened by
-max(1e-9, 100 δ) at both ends, so that a narrow interval (the Panda with q4 next to a limit
-of 0) still holds the real arm's parameters (:meth:`NearIK.intervals`). A pose at the
+interval ends; where the parameter is a joint angle (θ1, q7) they are those of the ideal arm
+with its ranges widened by min(32 δ, 0.05) (a real solution with joints on their limits can
+have its ideal counterpart only beyond them), each widened by max(1e-9, 100 δ) at both ends,
+so that a narrow interval (the Panda with q4 next to a limit of 0) still holds the real arm's
+parameters (:meth:`NearIK.intervals`). A pose at the
 stretched elbow can lie just beyond the ideal arm's reach and within the real one's
 (pybullet's iiwa with π/2 written to 6 decimals: 6.5e-9 m beyond): within 4 δ of it, the
 intervals are those of the pose moved just within the ideal reach.
@@ -140,6 +142,7 @@ _LANDED_TRIED = 16  # ... of at most this many tried
 _PAIR_SEEDS = 4  # at most this many members of the pair families seed the reduced iteration (_pair_members)
 _FLAT_STARTS = 3  # the nearest this many distinct answers are descended over flat sets (_flattened)
 _FLAT_ROUNDS = 4  # rounds of the flat descent and the descent from the aligned answer (_flattened) ...
+_SHEET = 1e-9  # relative: J's 6th singular value below this times its 1st: more than a curve (_sheet)
 _FLAT_MORE = 16  # ... and for the nearest of those next to a bound, while each round brings it nearer
 _PAIR_SCREEN = 1e-2  # rad: _pair_extremes sets up the pose only where θ2 or θ6 can come this near 0
 
@@ -1447,6 +1450,9 @@ class NearIK:
             if any(np.abs(p - o).max() <= 1e-6 for o in starts):
                 continue
             starts.append(p)
+            if len(starts) == 1 and F is not None and self._sheet(search, p):
+                flat = self._flattened(T, p, ref, w)
+                out += [flat] if self._passes(T, flat[None])[0] else []
             if F is not None:
                 p = slide(search, p, ref, wv, F, self.lower, self.upper, tol=0.1 * POSE_TOL)
             p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
@@ -1455,6 +1461,20 @@ class NearIK:
             if len(starts) >= _REDUCED_SLIDES:
                 break
         return out
+
+    @staticmethod
+    def _sheet(search, q: np.ndarray) -> bool:
+        """Return whether the solutions near q (7,) are numerically more than a curve: σ₆(J) < 1e-9 σ₁(J).
+
+        (:meth:`Polisher.descend_flat`'s rank.) At the aligned corner (σ₆ ~ 1e-13 σ₁ at the
+        reduced solutions, 6 decimals) the slide along one curve of :meth:`_reduced` can end in
+        a farther basin of the distance than the flat descent from the same point (held-out
+        959595 pose 9: the nearest reduced solution, 2.9932 from q_ref, slid to 2.9656 and then
+        flattened to 2.9646; flattened without the slide, 2.6948, where nearest had answered
+        2.7584 and 30 multistarts found 2.7325).
+        """
+        sv = np.linalg.svd(search.error_jacobian(q)[1], compute_uv=False)
+        return bool(sv[-1] < _SHEET * sv[0])
 
     def _family_solutions(self, search, families, ref: np.ndarray, w, scatter: int, rng) -> list:
         """Return (distance, q, F or None) of the reduced solves from each family's seeds (:meth:`_reduced`).
