@@ -1416,7 +1416,9 @@ class NearIK:
         seeds with one or two family joints on bounds (:meth:`_bound_solutions`;
         ``bar`` the distance of the nearest solution known, which prunes them); the nearest are
         slid along the solution curve to the nearest to ref, descended, and kept when they pass
-        the check. Empty for other poses and structures.
+        the check; where the solutions at one are numerically a sheet (:meth:`_sheet`), it is
+        also flat-descended without the slide (:meth:`_flattened`). Empty for other poses and
+        structures.
         """
         if self.structure != "srs":
             return []
@@ -1450,7 +1452,7 @@ class NearIK:
             if any(np.abs(p - o).max() <= 1e-6 for o in starts):
                 continue
             starts.append(p)
-            if len(starts) == 1 and F is not None and self._sheet(search, p):
+            if F is not None and self._sheet(search, p):
                 flat = self._flattened(T, p, ref, w)
                 out += [flat] if self._passes(T, flat[None])[0] else []
             if F is not None:
@@ -1471,7 +1473,8 @@ class NearIK:
         a farther basin of the distance than the flat descent from the same point (held-out
         959595 pose 9: the nearest reduced solution, 2.9932 from q_ref, slid to 2.9656 and then
         flattened to 2.9646; flattened without the slide, 2.6948, where nearest had answered
-        2.7584 and 30 multistarts found 2.7325).
+        2.7584 and 30 multistarts found 2.7325; 171717 pose 79, 8 decimals, wrist triple aligned:
+        the second nearest, 2.8437, to 2.6548 where nearest had answered 2.6572).
         """
         sv = np.linalg.svd(search.error_jacobian(q)[1], compute_uv=False)
         return bool(sv[-1] < _SHEET * sv[0])
