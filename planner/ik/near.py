@@ -1146,9 +1146,9 @@ class NearIK:
         members = [x for x in (seed, best) if x is not None] + found + self._aligned_seeds(T, ref)
         members += branches
         bar = min((_dist(x, ref, w) for x in found), default=math.inf)
-        found += self._reduced(T, ref, w, members, bar=bar)
-        found += self._pair_members(T, ref, w, members)
-        found = found or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
+        slid, sheets = self._reduced(T, ref, w, members, bar=bar)  # (sheets: flat-descended already)
+        found += slid + self._pair_members(T, ref, w, members)
+        found = found or sheets or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
         numeric = None
         if found and self.structure == "srs":  # at aligned axes the numeric IK from ref competes
             try:
@@ -1171,7 +1171,8 @@ class NearIK:
                         break
             if numeric is not None and all(np.abs(numeric - t).max() > _FOLD_SAME for t in tops):
                 tops.append(numeric)
-            best = min((self._flattened(T, x, ref, w) for x in tops), key=lambda x: _dist(x, ref, w))
+            flat = [self._flattened(T, x, ref, w) for x in tops]
+            best = min(flat + sheets, key=lambda x: _dist(x, ref, w))
             if self._near_bound(best):  # creeping toward an arc's end on a bound: more rounds
                 best = self._flattened(T, best, ref, w, rounds=_FLAT_MORE)
             return self._banded(T, self._settled(T, best, ref, w, doubtful=True), ref, w)
@@ -1405,8 +1406,8 @@ class NearIK:
 
     def _reduced(
         self, T: np.ndarray, ref: np.ndarray, w, members: list[np.ndarray], *, bar: float = math.inf
-    ) -> list[np.ndarray]:
-        """Return the solutions of the reduced problem at aligned axes (:mod:`planner.ik.aligned`).
+    ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Return (slid, sheets): the reduced problem's solutions at aligned axes (:mod:`planner.ik.aligned`).
 
         For each distinct aligned family among ``members`` (configurations near T's solutions:
         the elbow stretched and θ2 or θ6 near 0, :func:`aligned_sets`), its seeds
@@ -1416,12 +1417,13 @@ class NearIK:
         seeds with one or two family joints on bounds (:meth:`_bound_solutions`;
         ``bar`` the distance of the nearest solution known, which prunes them); the nearest are
         slid along the solution curve to the nearest to ref, descended, and kept when they pass
-        the check; where the solutions at one are numerically a sheet (:meth:`_sheet`), it is
-        also flat-descended without the slide (:meth:`_flattened`). Empty for other poses and
-        structures.
+        the check (``slid``); where the solutions at one are numerically a sheet (:meth:`_sheet`),
+        it is also flat-descended without the slide (:meth:`_flattened`; ``sheets``, which
+        :meth:`nearest` lets compete without descending them again, so that they do not take the
+        slid answers' places among the few it flat-descends). Empty for other poses and structures.
         """
         if self.structure != "srs":
-            return []
+            return [], []
         search = self._polisher._search(T)
         wv = np.ones(7) if w is None else np.maximum(w, 1e-9 * max(float(w.max()), 1e-300))
         rng = np.random.default_rng(_REDUCED_SCATTER)
@@ -1447,6 +1449,7 @@ class NearIK:
         solved += self._bound_solutions(search, families, ref, w, rng, bar=bar)
         solved.sort(key=lambda c: c[0])
         out: list[np.ndarray] = []
+        sheets: list[np.ndarray] = []
         starts: list[np.ndarray] = []
         for _d, p, F in solved:  # the nearest few distinct ones slid along their curves
             if any(np.abs(p - o).max() <= 1e-6 for o in starts):
@@ -1454,7 +1457,7 @@ class NearIK:
             starts.append(p)
             if F is not None and self._sheet(search, p):
                 flat = self._flattened(T, p, ref, w)
-                out += [flat] if self._passes(T, flat[None])[0] else []
+                sheets += [flat] if self._passes(T, flat[None])[0] else []
             if F is not None:
                 p = slide(search, p, ref, wv, F, self.lower, self.upper, tol=0.1 * POSE_TOL)
             p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
@@ -1462,7 +1465,7 @@ class NearIK:
                 out.append(p)
             if len(starts) >= _REDUCED_SLIDES:
                 break
-        return out
+        return out, sheets
 
     @staticmethod
     def _sheet(search, q: np.ndarray) -> bool:
