@@ -40,9 +40,11 @@ farther from every structure get the numeric IK (:func:`planner.ik.solve_numeric
 
 Intervals are the ideal arm's (:class:`ApproximateIntervals`, ``approximate`` True): the
 real arm's feasible set differs from them by about the solutions' motion ‖J⁺‖ η, near the
-interval ends; where the parameter is a joint angle (θ1, q7) each is widened by
-max(1e-9, 100 δ) at both ends, so that a narrow interval (the Panda with q4 next to a limit
-of 0) still holds the real arm's parameters (:meth:`NearIK.intervals`). A pose at the
+interval ends; where the parameter is a joint angle (θ1, q7) they are those of the ideal arm
+with its ranges widened by min(32 δ, 0.05) (a real solution with joints on their limits can
+have its ideal counterpart only beyond them), each widened by max(1e-9, 100 δ) at both ends,
+so that a narrow interval (the Panda with q4 next to a limit of 0) still holds the real arm's
+parameters (:meth:`NearIK.intervals`). A pose at the
 stretched elbow can lie just beyond the ideal arm's reach and within the real one's
 (pybullet's iiwa with π/2 written to 6 decimals: 6.5e-9 m beyond): within 4 δ of it, the
 intervals are those of the pose moved just within the ideal reach.
@@ -118,6 +120,7 @@ _FEASIBLE_REACH = 1e-6  # rad: with no ideal row at or beside t, the nearest fea
 _FEASIBLE_GAIN = 1000.0  # ... or this times the deviation seeds solve (_nearest_feasible)
 _FOLD_SAME = 1e-4  # rad: a row beside t this close to one at t is that one
 _SPLIT_SLACK = 1e-6  # rad: a re-split's q_a + q_b this far from the row's (clipped into both ranges)
+_BRANCH_SAME = 0.1  # rad: an unchecked branch this near an answer (its pairs by their sums) is that one's
 _PANDA_PAIRS = ((0, 1, 2), (2, 3, 4))  # (a, m, b): the Panda's axes a and b coincide where q_m = 0
 _SPLITS_TRIED = 12  # at most this many splits of an aligned pair finished for nearest (_split_roots)
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
@@ -138,7 +141,9 @@ _LANDED = 6  # at most this many distinct landings are solved (_landed) ...
 _LANDED_TRIED = 16  # ... of at most this many tried
 _PAIR_SEEDS = 4  # at most this many members of the pair families seed the reduced iteration (_pair_members)
 _FLAT_STARTS = 3  # the nearest this many distinct answers are descended over flat sets (_flattened)
-_FLAT_ROUNDS = 4  # rounds of the flat descent and the descent from the aligned answer (_flattened)
+_FLAT_ROUNDS = 4  # rounds of the flat descent and the descent from the aligned answer (_flattened) ...
+_SHEET = 1e-9  # relative: J's 6th singular value below this times its 1st: more than a curve (_sheet)
+_FLAT_MORE = 16  # ... and for the nearest of those next to a bound, while each round brings it nearer
 _PAIR_SCREEN = 1e-2  # rad: _pair_extremes sets up the pose only where θ2 or θ6 can come this near 0
 
 
@@ -148,6 +153,13 @@ def _apart(rows: np.ndarray, known: np.ndarray, tol: float) -> np.ndarray:
         return rows
     gap = np.abs(rows[:, None, :] - known[None, :, :]).max(axis=2).min(axis=1)
     return rows[gap > tol]
+
+
+def _turned(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Return q (7,), every angle at its 2π shift nearest [lower, upper] (not clipped) [rad]."""
+    up = lower + np.mod(q - lower, 2.0 * math.pi)  # in [lower, lower + 2π)
+    down = up - 2.0 * math.pi
+    return np.where((up > upper) & (lower - down < up - upper), down, up)
 
 
 def _plain(x, n: int) -> np.ndarray | None:
@@ -529,7 +541,9 @@ class NearIK:
         mask[self._hold] = True
         return mask
 
-    def _polish_row(self, T: np.ndarray, q: np.ndarray, *, hold: bool = True) -> tuple[np.ndarray, bool]:
+    def _polish_row(
+        self, T: np.ndarray, q: np.ndarray, *, hold: bool = True, resplit: bool = True
+    ) -> tuple[np.ndarray, bool]:
         """Return a row q (7,) polished on the arm and whether it passes the check.
 
         Newton first (the parameter joint held with ``hold``); where it stalls short of the
@@ -538,7 +552,8 @@ class NearIK:
         q2 within ~1e-7 of 0 on an arm 1e-8 off its structure: σ_min(J) ~ |q2|) Newton's
         damping λ ≥ 1e-12 shrinks the step along the near-null direction by σ²/(σ² + λ) and the
         polish stops at ‖e‖ ~ 1e-9, though a solution lies one undamped step away. Where that
-        fails too at the Panda's shoulder (or q4 = 0), the row re-split (:meth:`_resplit`).
+        fails too at the Panda's shoulder (or q4 = 0), the row re-split (:meth:`_resplit`), with
+        ``resplit`` (its ~80 splits, each finished: ~0.2 s where none passes).
         """
         held = self._hold if hold else None
         p, err = self._polisher.polish(T, q, hold=held)
@@ -548,8 +563,8 @@ class NearIK:
             return p, False
         mask = self._held_mask() if hold else None
         p, _ = self._polisher.finish(T, p, held=mask)
-        if self._passes(T, p[None])[0]:
-            return p, True
+        if self._passes(T, p[None])[0] or not resplit:
+            return p, bool(self._passes(T, p[None])[0])
         root = self._resplit(T, q, mask)
         return (p, False) if root is None else (root, True)
 
@@ -581,23 +596,29 @@ class NearIK:
         """
         if self.structure != "panda":
             return []
+        return [
+            x
+            for a, mid, b in _PANDA_PAIRS
+            if abs(math.sin(q[mid])) <= _ALIGNED_BAND
+            for x in self._pair_splits(q, a, b)
+        ]
+
+    def _pair_splits(self, q: np.ndarray, a: int, b: int) -> list[np.ndarray]:
+        """Return q (7,) with q_a + q_b re-split into both ranges, nearest q's first (:meth:`_splits`)."""
         lo, hi = self.lower, self.upper
+        splits = []
+        for total in q[a] + q[b] + np.array([0.0, -2.0 * math.pi, 2.0 * math.pi]):
+            firsts = np.concatenate([np.linspace(lo[a], hi[a], _GRID), [total - hi[b], total - lo[b]]])
+            for first in firsts:
+                qa = min(max(first, lo[a]), hi[a])
+                qb = min(max(total - qa, lo[b]), hi[b])
+                if abs(qa + qb - total) <= _SPLIT_SLACK:  # (a sum at the corner of both limits: clipped)
+                    splits.append((abs(qa - q[a]) + abs(total - q[a] - q[b]), qa, qb))
         out = []
-        for a, mid, b in _PANDA_PAIRS:
-            if abs(math.sin(q[mid])) > _ALIGNED_BAND:
-                continue
-            splits = []
-            for total in q[a] + q[b] + np.array([0.0, -2.0 * math.pi, 2.0 * math.pi]):
-                firsts = np.concatenate([np.linspace(lo[a], hi[a], _GRID), [total - hi[b], total - lo[b]]])
-                for first in firsts:
-                    qa = min(max(first, lo[a]), hi[a])
-                    qb = min(max(total - qa, lo[b]), hi[b])
-                    if abs(qa + qb - total) <= _SPLIT_SLACK:  # (a sum at the corner of both limits: clipped)
-                        splits.append((abs(qa - q[a]) + abs(total - q[a] - q[b]), qa, qb))
-            for _gap, qa, qb in sorted(splits):
-                x = q.copy()
-                x[a], x[b] = qa, qb
-                out.append(x)
+        for _gap, qa, qb in sorted(splits):
+            x = q.copy()
+            x[a], x[b] = qa, qb
+            out.append(x)
         return out
 
     def _split_roots(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> list[np.ndarray]:
@@ -671,7 +692,8 @@ class NearIK:
         """Return the real arm's solutions at redundancy parameter t: (k, 7).
 
         The ideal arm's rows at t, each polished (θ1 / q7 held at t; for the SRS arm angle,
-        the minimum-norm Newton from the ideal row), kept when they pass the check.
+        the minimum-norm Newton from the ideal row), kept when they pass the check; on the
+        Panda with q4 near 0 also its unchecked branches, re-split (:meth:`_unchecked`).
         """
         T = _pose(T)
         rows = self.ideal.solve(T, t)
@@ -685,7 +707,105 @@ class NearIK:
                 more = np.zeros((0, 7))
             more = _apart(more, rows, _SAME)  # those the ideal arm has too were polished already
             out = self._polished(T, np.concatenate([out, more]), thorough=True) if len(more) else out
+        more = self._with_unchecked(T, float(t), out)
+        return self._polished(T, np.concatenate([out, [p for _b, p in more]])) if more else out
+
+    def _with_unchecked(self, T: np.ndarray, t: float, out: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """Return (branch, row) polished from :meth:`_unchecked`'s seeds beside solve's ``out`` (k, 7) at t.
+
+        Each seed polished and finished (:meth:`_polish_row` without its re-split); where neither
+        ``out`` nor those give a row, each also re-split (the real arm's roots lie at isolated
+        splits of the pair, which the seed's split need not reach; ~0.1 … 0.7 s per seed with none).
+        """
+        seeds: list[tuple[int, np.ndarray]] = []
+        for b, x in self._unchecked(T[None], np.array([t]), [out])[0]:  # (ψ's two signs: often one row)
+            if all(np.abs(x - y).max() > _SAME for _c, y in seeds):
+                seeds.append((b, x))
+        found: list[tuple[int, np.ndarray]] = []
+        for resplit in (False, True):
+            if found or (resplit and len(out)):
+                break
+            for b, x in seeds:
+                p, good = self._polish_row(T, x, resplit=resplit)
+                found += [(b, p)] if good else []
+        return found
+
+    def _unchecked(self, Ts: np.ndarray, ts: np.ndarray, known: list[np.ndarray]) -> list[list]:
+        """Per pose, [(branch, seed)]: the ideal Panda's branches with q4 near 0, re-split into the limits.
+
+        The ideal arm's eight branches at q7 = ts[i] unchecked (:func:`planner.ik.panda.closed_form.branches`:
+        the arm plane clamped, limits not applied) where the triangle closes (m_reach ≥ 0) and q4
+        lies within :data:`_ALIGNED_BAND` of 0 (axes 3 and 5 nearly coincide: pybullet's Panda,
+        q4's upper limit 0; poses screened first by q4 from |W| alone): each aligned pair's sum
+        (q3 + q5, and q1 + q3 where q2 is near 0 too) re-split into both ranges (the split nearest
+        the row's, :meth:`_pair_splits`), the other angles at their 2π shift nearest the limits
+        and clipped (none beyond them by more than :data:`_WIDEN_CAP`), q7 at ts[i]; those not
+        within :data:`_BRANCH_SAME` of a row of ``known[i]`` (k, 7) (the pairs compared by their
+        sums, modulo 2π). There the ideal arm's split is set by its own distance from alignment
+        and the real arm's by its deviation δ (8 decimals, q4 = −1e-6: 0.021 rad apart), and the
+        arm plane, cos ψ = −w4y (Ŵ·z6)/(w4x |h|) with w4x ~ q4 (joint 5's axis through the
+        shoulder at q4 = 0), by a δ-sized numerator (6 decimals: |cos ψ| = 2.4, no plane): the
+        ideal row lies beyond a pair joint's limit or does not exist where the real one is inside
+        at q7 (every joint on its lower limit, q4 = −1e-6: solve was empty on both decimals).
+        Empty lists for the other structures.
+        """
+        out: list[list] = [[] for _ in ts]
+        if self.structure != "panda":
+            return out
+        from planner.ik.panda.closed_form import branches, constants, flange
+
+        p, lo, hi = self.ideal.params, self.lower, self.upper
+        R7, P7 = flange(p, Ts)
+        # the screen (branches costs ~0.3 ms): q4 = φ4 ± acos((|W|² − K)/(2 R4)) at q7 = ts (step 3)
+        K, R4, phi4 = constants(p)
+        c7, s7 = np.cos(ts)[:, None], np.sin(ts)[:, None]
+        W = P7 - p.a7 * (c7 * R7[:, :, 0] - s7 * R7[:, :, 1])
+        bend = np.arccos(np.clip((np.einsum("ij,ij->i", W, W) - K) / (2.0 * R4), -1.0, 1.0))
+        near = (np.abs(np.sin(phi4 + np.stack([bend, -bend], axis=1))) <= _ALIGNED_BAND).any(axis=1)
+        if not near.any():
+            return out
+        screened = np.flatnonzero(near)
+        Q, m_reach, _ = branches(p, R7[screened], P7[screened], ts[screened])
+        rows = (m_reach >= 0.0) & (np.abs(np.sin(Q[..., 3])) <= _ALIGNED_BAND)
+        for k, b in zip(*np.nonzero(rows), strict=True):
+            i = int(screened[k])
+            x = _turned(Q[k, b], lo, hi)
+            y = np.clip(x, lo, hi)
+            if np.abs(x - y).max() > _WIDEN_CAP:  # (the pair joints follow from their sums below)
+                pairs = [(a, c) for a, m, c in _PANDA_PAIRS if abs(math.sin(x[m])) <= _ALIGNED_BAND]
+                far = np.abs(x - y) > _WIDEN_CAP
+                far[[j for pair in pairs for j in pair]] = False
+                if far.any():
+                    continue
+            seed, sums = y.copy(), []
+            for a, m, c in _PANDA_PAIRS:
+                if abs(math.sin(x[m])) <= _ALIGNED_BAND:
+                    z = seed.copy()
+                    z[a], z[c] = x[a], x[c]
+                    splits = self._pair_splits(z, a, c)
+                    if not splits:
+                        break
+                    seed = splits[0]
+                    sums.append((a, c, x[a] + x[c]))
+            else:
+                seed[6] = ts[i]
+                if not self._represented(seed, sums, known[i]):
+                    out[i].append((int(b), seed))
         return out
+
+    @staticmethod
+    def _represented(seed: np.ndarray, sums: list, rows: np.ndarray) -> bool:
+        """Return whether a row of ``rows`` (k, 7) is within :data:`_BRANCH_SAME` of seed (pairs: sums)."""
+        if not len(rows):
+            return False
+        keep = np.ones(7, dtype=bool)
+        gap = np.zeros(len(rows))
+        for a, c, total in sums:
+            keep[[a, c]] = False
+            turn = np.remainder(rows[:, a] + rows[:, c] - total + math.pi, 2.0 * math.pi) - math.pi
+            gap = np.maximum(gap, np.abs(turn))
+        gap = np.maximum(gap, np.abs(rows[:, keep] - seed[keep]).max(axis=1))
+        return bool((gap <= _BRANCH_SAME).any())
 
     def _across_fold(self, T: np.ndarray, t, rows: np.ndarray) -> np.ndarray:
         """Return the ideal arm's rows just beside t that it has not at t, the parameter set to t: (k, 7).
@@ -794,6 +914,10 @@ class NearIK:
                 p, good = self._polish_row(Ts[i], x)
                 if good:
                     ok[i, b], q[i, b] = True, p
+        for i in np.flatnonzero(~ok.all(axis=1)):  # the Panda at an aligned pair: as solve
+            for b, p in self._with_unchecked(Ts[i], float(ts[i]), q[i][ok[i]]):
+                if not ok[i, b]:
+                    ok[i, b], q[i, b] = True, p
         q[~ok] = np.nan
         return q, ok
 
@@ -812,10 +936,15 @@ class NearIK:
         an interval is narrower than that. On a Panda whose q4 upper limit is 0 (pybullet's),
         with q4 within 1e-6 of it, the ideal arm's interval near the seed's q7 was 1e-9 … 2e-6
         wide and left that q7 out by up to 7 δ (39 of 200 seeds with 6 decimals, 25 of 200
-        with 8).
+        with 8). There the intervals are the widened ideal arm's (:meth:`_widened`, every range
+        min(32 δ, 0.05) longer at both ends: its feasible set contains the ideal arm's): a real
+        solution with joints on their limits can have its ideal counterpart only beyond them
+        (6 decimals, every joint on its lower limit, q4 = −1e-6: the ideal arm's interval there
+        lies 5.7e-6 … 1.4e-5 below q7's lower limit, with q4 beyond its limit 0).
         """
         T = _pose(T)
-        ivs = self.ideal.intervals(T, branch=branch)
+        wide = None if self._hold is None else self._widened()
+        ivs = (self.ideal if wide is None else wide).intervals(T, branch=branch)
         pulled = None if ivs else self._within_reach(T, most=self._reach_slack)
         if pulled is not None:
             ivs = self.ideal.intervals(pulled, branch=branch)
@@ -824,12 +953,14 @@ class NearIK:
     def _padded(self, ivs) -> list[tuple[float, float]]:
         """Return the intervals [(lo, hi)] widened by the fold step within the parameter joint's limits.
 
-        Overlapping ones merged; unchanged for the SRS arm angle (not a joint; :meth:`intervals`).
+        Overlapping ones merged, those beyond the limits by more than the step dropped; unchanged
+        for the SRS arm angle (not a joint; :meth:`intervals`).
         """
         if self._hold is None or not ivs:
             return list(ivs)
         eps, bottom, top = self._fold_step(), self.lower[self._hold], self.upper[self._hold]
-        return merge_intervals((float(max(lo - eps, bottom)), float(min(hi + eps, top))) for lo, hi in ivs)
+        padded = ((float(max(lo - eps, bottom)), float(min(hi + eps, top))) for lo, hi in ivs)
+        return merge_intervals(iv for iv in padded if iv[0] <= iv[1])
 
     def branch_intervals(self, T) -> list[ApproximateIntervals]:
         """Per branch, the ideal arm's intervals, marked approximate (SRS arms only).
@@ -1015,9 +1146,9 @@ class NearIK:
         members = [x for x in (seed, best) if x is not None] + found + self._aligned_seeds(T, ref)
         members += branches
         bar = min((_dist(x, ref, w) for x in found), default=math.inf)
-        found += self._reduced(T, ref, w, members, bar=bar)
-        found += self._pair_members(T, ref, w, members)
-        found = found or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
+        slid, sheets = self._reduced(T, ref, w, members, bar=bar)  # (sheets: flat-descended already)
+        found += slid + self._pair_members(T, ref, w, members)
+        found = found or sheets or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
         numeric = None
         if found and self.structure == "srs":  # at aligned axes the numeric IK from ref competes
             try:
@@ -1040,26 +1171,37 @@ class NearIK:
                         break
             if numeric is not None and all(np.abs(numeric - t).max() > _FOLD_SAME for t in tops):
                 tops.append(numeric)
-            best = min((self._flattened(T, x, ref, w) for x in tops), key=lambda x: _dist(x, ref, w))
+            flat = [self._flattened(T, x, ref, w) for x in tops]
+            best = min(flat + sheets, key=lambda x: _dist(x, ref, w))
+            if self._near_bound(best):  # creeping toward an arc's end on a bound: more rounds
+                best = self._flattened(T, best, ref, w, rounds=_FLAT_MORE)
             return self._banded(T, self._settled(T, best, ref, w, doubtful=True), ref, w)
         return self._numeric(T, ref, w)
 
-    def _flattened(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
+    def _flattened(
+        self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w, *, rounds: int = _FLAT_ROUNDS
+    ) -> np.ndarray:
         """Return q, or its descent over a flat solution set toward ref when that passes and is nearer.
 
         SRS arms near aligned axes (:func:`aligned_sets`) or a singular configuration
         (:meth:`_singularity` < 1e-2: θ2 = θ6 = 0 with the elbow bent, where the descent from the
         local solve stopped 0.32 rad short on a 6-decimal iiwa) only: there J can be rank-deficient
         (σ_min ~ 1e-18 σ_max at the 8-decimal iiwa's corner), the solutions near q more than a
-        curve, and the one-dimensional descents stop 1e-6 … 2e-3 rad short. Up to
-        :data:`_FLAT_ROUNDS` rounds of :meth:`Polisher.descend_flat` then :meth:`Polisher.descend`,
-        each kept when it passes the check (:meth:`_passes`) and is nearer.
+        curve, and the one-dimensional descents stop 1e-6 … 2e-3 rad short. Up to ``rounds``
+        rounds of :meth:`Polisher.descend_flat` then :meth:`Polisher.descend`, each kept when it
+        passes the check (:meth:`_passes`) and is nearer, until a round brings q no nearer.
+        :meth:`nearest` gives its nearest answer after :data:`_FLAT_ROUNDS`, where it lies next to
+        a bound (:meth:`_near_bound`), up to :data:`_FLAT_MORE` more: at the stretched elbow's
+        reach the solutions to 5e-13 are a sliver along which each round creeps toward the arc's
+        end (the rtb iiwa, shoulder triple aligned, θ5 on its limit, held-out seed 959595 pose
+        77: 1e-6 … 1e-5 rad of distance per round for 8 rounds, the 4th 1.7e-5 short of the end
+        on θ5's bound, where :meth:`_settled` does not move it).
         """
         if self.structure != "srs":
             return q
         if not aligned_sets(q, self._small) and not self._singularity(T, q) < _SINGULAR:
             return q
-        for _ in range(_FLAT_ROUNDS):
+        for _ in range(rounds):
             start = _dist(q, ref, w)
             for step in (self._polisher.descend_flat, self._polisher.descend):
                 p = step(T, q, ref, weights=w, tol=_POLISHED_TOL)
@@ -1081,14 +1223,17 @@ class NearIK:
         where the descent stalls farther (6e-3 rad from the arc's end at the iiwa's aligned
         corner).
         """
-        gap = np.minimum(q - self.lower, self.upper - q)
-        near = bool(np.any((gap > _ON_BOUND) & (gap < _SETTLE_NEAR)))
-        if not near and not (doubtful and self._singularity(T, q) < _SINGULAR):
+        if not self._near_bound(q) and not (doubtful and self._singularity(T, q) < _SINGULAR):
             return q
         p = self._polisher.settle(T, q, ref, weights=w, tol=0.1 * POSE_TOL)
         if _dist(p, ref, w) < _dist(q, ref, w) and self._passes(T, p[None])[0]:
             return p
         return q
+
+    def _near_bound(self, q: np.ndarray) -> bool:
+        """Return whether a joint of q (7,) lies within :data:`_SETTLE_NEAR` of a bound, not on it."""
+        gap = np.minimum(q - self.lower, self.upper - q)
+        return bool(np.any((gap > _ON_BOUND) & (gap < _SETTLE_NEAR)))
 
     def _banded(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
         """Return q, or q moved across its tolerance band toward ref when that passes and is nearer.
@@ -1261,8 +1406,8 @@ class NearIK:
 
     def _reduced(
         self, T: np.ndarray, ref: np.ndarray, w, members: list[np.ndarray], *, bar: float = math.inf
-    ) -> list[np.ndarray]:
-        """Return the solutions of the reduced problem at aligned axes (:mod:`planner.ik.aligned`).
+    ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Return (slid, sheets): the reduced problem's solutions at aligned axes (:mod:`planner.ik.aligned`).
 
         For each distinct aligned family among ``members`` (configurations near T's solutions:
         the elbow stretched and θ2 or θ6 near 0, :func:`aligned_sets`), its seeds
@@ -1272,10 +1417,13 @@ class NearIK:
         seeds with one or two family joints on bounds (:meth:`_bound_solutions`;
         ``bar`` the distance of the nearest solution known, which prunes them); the nearest are
         slid along the solution curve to the nearest to ref, descended, and kept when they pass
-        the check. Empty for other poses and structures.
+        the check (``slid``); where the solutions at one are numerically a sheet (:meth:`_sheet`),
+        it is also flat-descended without the slide (:meth:`_flattened`; ``sheets``, which
+        :meth:`nearest` lets compete without descending them again, so that they do not take the
+        slid answers' places among the few it flat-descends). Empty for other poses and structures.
         """
         if self.structure != "srs":
-            return []
+            return [], []
         search = self._polisher._search(T)
         wv = np.ones(7) if w is None else np.maximum(w, 1e-9 * max(float(w.max()), 1e-300))
         rng = np.random.default_rng(_REDUCED_SCATTER)
@@ -1301,11 +1449,15 @@ class NearIK:
         solved += self._bound_solutions(search, families, ref, w, rng, bar=bar)
         solved.sort(key=lambda c: c[0])
         out: list[np.ndarray] = []
+        sheets: list[np.ndarray] = []
         starts: list[np.ndarray] = []
         for _d, p, F in solved:  # the nearest few distinct ones slid along their curves
             if any(np.abs(p - o).max() <= 1e-6 for o in starts):
                 continue
             starts.append(p)
+            if F is not None and self._sheet(search, p):
+                flat = self._flattened(T, p, ref, w)
+                sheets += [flat] if self._passes(T, flat[None])[0] else []
             if F is not None:
                 p = slide(search, p, ref, wv, F, self.lower, self.upper, tol=0.1 * POSE_TOL)
             p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
@@ -1313,7 +1465,22 @@ class NearIK:
                 out.append(p)
             if len(starts) >= _REDUCED_SLIDES:
                 break
-        return out
+        return out, sheets
+
+    @staticmethod
+    def _sheet(search, q: np.ndarray) -> bool:
+        """Return whether the solutions near q (7,) are numerically more than a curve: σ₆(J) < 1e-9 σ₁(J).
+
+        (:meth:`Polisher.descend_flat`'s rank.) At the aligned corner (σ₆ ~ 1e-13 σ₁ at the
+        reduced solutions, 6 decimals) the slide along one curve of :meth:`_reduced` can end in
+        a farther basin of the distance than the flat descent from the same point (held-out
+        959595 pose 9: the nearest reduced solution, 2.9932 from q_ref, slid to 2.9656 and then
+        flattened to 2.9646; flattened without the slide, 2.6948, where nearest had answered
+        2.7584 and 30 multistarts found 2.7325; 171717 pose 79, 8 decimals, wrist triple aligned:
+        the second nearest, 2.8437, to 2.6548 where nearest had answered 2.6572).
+        """
+        sv = np.linalg.svd(search.error_jacobian(q)[1], compute_uv=False)
+        return bool(sv[-1] < _SHEET * sv[0])
 
     def _family_solutions(self, search, families, ref: np.ndarray, w, scatter: int, rng) -> list:
         """Return (distance, q, F or None) of the reduced solves from each family's seeds (:meth:`_reduced`).
