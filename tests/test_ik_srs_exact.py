@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_ik_srs_rounded import iiwa_urdf
+from test_ik_srs_rounded import iiwa_urdf, pose_error
 
 import planner as pl
 from planner.errors import NotConverged
@@ -41,12 +41,6 @@ def rounded_ik(tmp_path_factory):
         return _ARMS[digits]
 
     return make
-
-
-def pose_error(arm, q, T) -> float:
-    """max(‖Δp‖ [m], max |ΔR_ij|) of q against T by the arm's Pinocchio FK."""
-    F = arm.fk(q)
-    return max(float(np.linalg.norm(F[:3, 3] - T[:3, 3])), float(np.abs(F[:3, :3] - T[:3, :3]).max()))
 
 
 def assert_solution(arm, q, T) -> None:
