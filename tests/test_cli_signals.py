@@ -379,6 +379,9 @@ def test_a_signal_as_the_handlers_are_put_back_is_the_commands_interrupt(monkeyp
     monkeypatch.setattr(cli.signal, "signal", setting)
     args = argparse.Namespace(func=lambda args, term: (0, "done"))
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    # the handler the command puts back is Python's own SIGINT handler, as in the planner process
+    # before cli runs (a worker process of the test run may hold another one: 1 failure in CI)
+    original_signal(signal.SIGINT, signal.default_int_handler)
     try:
         outcome = cli._execute(args)
     except KeyboardInterrupt:
