@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.linalg import cholesky_banded
 
-from planner.trajopt.hand_newton import _convex_in_time
+from planner.trajopt.hand_newton import _convex_in_time, _solve
 
 
 def _banded_spd(rng, size: int, width: int) -> tuple[np.ndarray, np.ndarray]:
@@ -51,7 +51,7 @@ def test_the_times_curvature_is_made_convex_on_the_rows(seed, m, m_s, curvature)
     H_ss = curvature * (Q @ Q.T) + rng.normal(size=(m_s, m_s)) * 0.1
     H_ss = 0.5 * (H_ss + H_ss.T)
     before = np.linalg.eigvalsh(_reduced(H, H_cs, H_ss, A, A_s))
-    out = _convex_in_time(factor, A, A_s, H_cs, H_ss)
+    out = _convex_in_time(A, A_s, H_cs, H_ss, _solve(factor, A.T), _solve(factor, H_cs))
     after = np.linalg.eigvalsh(_reduced(H, H_cs, out, A, A_s))
     if before[0] > 1e-6 * np.max(np.abs(before)):
         assert out is H_ss  # a convex step's model is not touched
@@ -70,4 +70,5 @@ def test_dependent_rows_are_left_to_the_qp():
     a = rng.normal(size=16)
     A, A_s = np.vstack([a, a]), np.zeros((2, 2))
     H_ss = -np.eye(2)
-    assert _convex_in_time(factor, A, A_s, rng.normal(size=(16, 2)), H_ss) is H_ss
+    H_cs = rng.normal(size=(16, 2))
+    assert _convex_in_time(A, A_s, H_cs, H_ss, _solve(factor, A.T), _solve(factor, H_cs)) is H_ss

@@ -1323,9 +1323,12 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
         via = len(pb.rows)  # the via rows' groups (the active bounds' after them)
         A_s = _time_columns(rows[:via], free_idx, pb)
         try:
-            if m_s:
-                H_ss = _convex_in_time(factor, np.vstack([r.A for r in rows[:via]]), A_s, H_cs, H_ss)
-            found = _qp_step(pb, C, factor, rows[:via], A_s, (H_cs, H_ss), grad)
+            solved = None
+            if m_s:  # H⁻¹ of the via rows and of H_cs: the times' curvature, then the QP's own
+                A_via = np.vstack([r.A for r in rows[:via]])
+                solved = _solve(factor, A_via.T), _solve(factor, H_cs)
+                H_ss = _convex_in_time(A_via, A_s, H_cs, H_ss, *solved)
+            found = _qp_step(pb, C, factor, rows[:via], A_s, (H_cs, H_ss), grad, solved=solved)
         except LinAlgError:  # dependent rows (a degenerate active set): the whole NLP's interior point
             return None
         if found is None:
@@ -1498,7 +1501,15 @@ def _wrong_sign(pb: _Problem, lam: np.ndarray, grad: np.ndarray) -> int | None:
 
 
 def _qp_step(
-    pb: _Problem, C: np.ndarray, factor, via_rows: list[_Rows], A_s: np.ndarray, H_time, grad: np.ndarray
+    pb: _Problem,
+    C: np.ndarray,
+    factor,
+    via_rows: list[_Rows],
+    A_s: np.ndarray,
+    H_time,
+    grad: np.ndarray,
+    *,
+    solved=None,
 ):
     """Return (d_c, d_s, λ, the KKT system of its rows) of the step's QP at control points C, or None.
 
@@ -1527,16 +1538,17 @@ def _qp_step(
     None after :data:`_QP_ITER` changes of the set or where no step restores a bound
     (infeasible rows); LinAlgError where the rows are dependent. The step, of a convex QP with
     d = 0 feasible (the rows held by the line search), is a descent direction: ∇fᵀd ≤ −½ dᵀHd.
+    ``solved``: (H⁻¹A_viaᵀ, H⁻¹H_cs) where the caller has them (:func:`_convex_in_time`'s).
     """
     spline, bounds, n = pb.spline, pb.bounds, pb.n
     A_via, g_via = np.vstack([r.A for r in via_rows]), np.concatenate([r.g for r in via_rows])
     H_cs, H_ss = H_time
     m_s, m_via = A_s.shape[1], A_via.shape[0]
     if bounds is None:
-        kkt = _Kkt(factor, A_via, A_s, H_cs, H_ss)
+        kkt = _Kkt(factor, A_via, A_s, H_cs, H_ss, solved=solved)
         return (*kkt.step(grad, np.zeros(m_s), g_via), kkt)
     zero_s = np.zeros(m_s)
-    work = _WorkingSet(pb, factor, A_via, A_s, H_time)
+    work = _WorkingSet(pb, factor, A_via, A_s, H_time, solved=solved)
     V = bounds.values(C)  # the points at C, fixed within the QP (as H⁻¹∇f)
     y_grad = _solve(factor, grad)
 
@@ -1592,12 +1604,14 @@ def _qp_step(
     return None
 
 
-def _convex_in_time(factor, A: np.ndarray, A_s: np.ndarray, H_cs: np.ndarray, H_ss: np.ndarray) -> np.ndarray:
+def _convex_in_time(
+    A: np.ndarray, A_s: np.ndarray, H_cs: np.ndarray, H_ss: np.ndarray, X: np.ndarray, Xs: np.ndarray
+) -> np.ndarray:
     """Return H_ss, corrected where the step's model is not convex in the free times on the rows.
 
-    The step's model ½dᵀH d + dᵀH_cs d_s + ½d_sᵀH_ss d_s (H, of ``factor``, positive definite)
-    on the via rows' linearization A d + A_s d_s = r, minimized over d at fixed d_s, has the
-    Hessian in d_s
+    The step's model ½dᵀH d + dᵀH_cs d_s + ½d_sᵀH_ss d_s (H positive definite; X = H⁻¹Aᵀ,
+    Xs = H⁻¹H_cs) on the via rows' linearization A d + A_s d_s = r, minimized over d at fixed
+    d_s, has the Hessian in d_s
 
         R = H_ss − H_csᵀH⁻¹H_cs + Bᵀ(A H⁻¹Aᵀ)⁻¹B,   B = A_s − A H⁻¹H_cs,
 
@@ -1612,7 +1626,6 @@ def _convex_in_time(factor, A: np.ndarray, A_s: np.ndarray, H_cs: np.ndarray, H_
     array) where R is positive definite, as at every step of the benchmark's free-time runs.
     Rows that are linearly dependent (A H⁻¹Aᵀ singular) are left to the QP.
     """
-    X, Xs = (_solve(factor, M) for M in (A.T, H_cs))
     B = A_s - A @ Xs
     try:
         R = H_ss - H_cs.T @ Xs + B.T @ np.linalg.solve(A @ X, B)
@@ -1783,7 +1796,8 @@ class _WorkingSet:
     held (``unheld``, as :meth:`_Bounds.unheld`) with them.
     """
 
-    def __init__(self, pb: _Problem, factor, A_via: np.ndarray, A_s: np.ndarray, H_time):
+    def __init__(self, pb: _Problem, factor, A_via: np.ndarray, A_s: np.ndarray, H_time, *, solved=None):
+        """``solved``: (H⁻¹A_viaᵀ, H⁻¹H_cs) where the caller has them, else solved here."""
         bounds, n = pb.bounds, pb.n
         assert bounds is not None  # asked only with bounds
         self.factor, self.bounds, self.n = factor, bounds, n
@@ -1794,12 +1808,17 @@ class _WorkingSet:
         # each for ARMAR at 50 knots, was allocated anew at every step)
         size, width = min(self.m_via + len(held) + _ROOM, self.m_via + bounds.lo.size), A_via.shape[1]
         self.A, self.XT = np.empty((size, width)), np.empty((size, width))
-        columns = [A_via.T, self.H_cs, *(bounds.jacobian(p, j, n)[0][0] for p, j in held)]
-        solved = _solve(factor, np.column_stack(columns))
-        self.Xs = solved[:, self.m_via : self.m_via + self.m_s]
-        self._solved = {key: solved[:, self.m_via + self.m_s + i] for i, key in enumerate(held)}
+        columns = [bounds.jacobian(p, j, n)[0][0] for p, j in held]
+        m_vs = self.m_via + self.m_s
+        if solved is None:
+            both = _solve(factor, np.column_stack([A_via.T, self.H_cs, *columns]))
+            solved, Xb = (both[:, : self.m_via], both[:, self.m_via : m_vs]), both[:, m_vs:]
+        else:  # (LAPACK's pbtrs solves each column alone: the same bits as one solve of them all)
+            Xb = _solve(factor, np.column_stack(columns)) if columns else np.zeros((width, 0))
+        X, self.Xs = solved
+        self._solved = {key: Xb[:, i] for i, key in enumerate(held)}
         self.m = self.m_via + len(held)
-        self.A[: self.m_via], self.XT[: self.m_via] = A_via, solved[:, : self.m_via].T
+        self.A[: self.m_via], self.XT[: self.m_via] = A_via, X.T
         for i, key in enumerate(held, start=self.m_via):
             self.A[i], self.XT[i] = bounds.jacobian(*key, n)[0][0], self._solved[key]
         A_all_s = np.vstack([A_s, np.zeros((len(held), self.m_s))])
