@@ -261,12 +261,9 @@ class SrsIK:
         A row that no polish makes one is marked not ok (NaN).
         """
         for i in np.flatnonzero(ok.any(axis=1)):
-            for b in np.flatnonzero(ok[i]):
-                rows = self._exact_rows(Ts[i], q[i, b][None])
-                if len(rows):
-                    q[i, b] = rows[0]
-                else:
-                    ok[i, b], q[i, b] = False, np.nan
+            b = np.flatnonzero(ok[i])
+            q[i, b], kept = self._made_exact(Ts[i], q[i, b])
+            ok[i, b[~kept]], q[i, b[~kept]] = False, np.nan
         return q, ok
 
     # -- the arm angle of a configuration -------------------------------------------
@@ -1356,7 +1353,7 @@ class SrsIK:
         within its limits only approximately; seen at θ2 = θ4 = −1e-8 on pybullet's 6-decimal
         iiwa 14, rows at 2.7e-8 after the polish), else :meth:`_verified` raises SolverError
         for it. ``final`` (rows returned as they are:
-        solve, solve_all): a polished row must be a solution (:meth:`_polished`), dropped when
+        solve, solve_all): a polished row must be a solution (:meth:`_finished`), dropped when
         it passes :meth:`_passes` but misses SOLUTION_TOL; on an arm SRS only to a misfit every
         row is made one (:meth:`_exact_rows`). nearest's candidates are not final: its answer
         is made a solution by :meth:`_to_solution`, which searches further where one stalls.
@@ -1366,56 +1363,59 @@ class SrsIK:
             keep = []
             for q, good, inside in zip(Q, ok, strict, strict=True):
                 if not good:
-                    p = self._polished(T, q) if final else None
-                    if p is None:
-                        p, _ = self._polisher.polish(T, q)
+                    p, _ = self._polisher.polish(T, q)
+                    x = self._finished(T, p) if final else None
+                    if x is None:
                         if not self._passes(T[None], p[None, None])[0, 0]:
                             if inside and self.band:
                                 self._verified(T, p, what)  # raises SolverError, saying why
                             continue
                         if final:  # within 1e-9 but not a solution
                             continue
-                    q = p
+                    q = p if x is None else x
                 keep.append(q)
             Q = np.array(keep).reshape(-1, 7)
         return self._exact_rows(T, Q) if final and self._inexact else Q
 
-    def _polished(self, T: np.ndarray, q: np.ndarray) -> np.ndarray | None:
-        """Return q (7,) polished into a solution (:meth:`_solves`), or None.
+    def _finished(self, T: np.ndarray, p: np.ndarray) -> np.ndarray | None:
+        """Return the row p (7,), polished by Newton within the limits, as a solution, or None.
 
-        Newton within the limits (:meth:`Polisher.polish`), and where that stalls above
-        SOLUTION_TOL the undamped Gauss–Newton of :meth:`Polisher.finish` from its result.
+        p itself where it is one (:meth:`_solves`), or where the polish stalled above
+        SOLUTION_TOL the undamped Gauss–Newton of :meth:`Polisher.finish` from it.
         """
-        p, _ = self._polisher.polish(T, q)
         if self._solves(T, p):
             return p
         p, _ = self._polisher.finish(T, p)
         return p if self._solves(T, p) else None
 
     def _exact_rows(self, T: np.ndarray, Q: np.ndarray) -> np.ndarray:
-        """Return the rows of Q (k, 7) (within the limits, passing :meth:`_passes`) made solutions.
+        """Return the rows of Q (k, 7) (within the limits, passing :meth:`_passes`) made solutions."""
+        out, keep = self._made_exact(T, Q)
+        return out[keep]
+
+    def _made_exact(self, T: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return (rows, kept (k,) bool): Q (k, 7)'s rows made solutions, kept where one was reached.
 
         On an arm SRS only to a misfit (``_inexact``) the ideal closed form's rows reproduce T
         to about the misfit times the arm's size (5e-12 … 1e-11 on pybullet's 11-decimal iiwa
         14): each row whose error by the check's FK (:meth:`_errors`) exceeds ½ SOLUTION_TOL
         is polished by Newton within the limits, and checked again; one still above it is
-        polished by :meth:`_polished` (Pinocchio's check) and dropped where that reaches no
+        finished by :meth:`_finished` (Pinocchio's check) and not kept where that reaches no
         solution. The order is kept.
         """
+        out, keep = Q.copy(), np.ones(len(Q), dtype=bool)
         if not len(Q):
-            return Q
-        out = Q.copy()
+            return out, keep
         fix = np.flatnonzero(self._errors(T, Q) > _HALF_TOL)
         for i in fix:
             out[i] = self._polisher.polish(T, Q[i])[0]
-        keep = np.ones(len(Q), dtype=bool)
         if len(fix):
             for i in fix[self._errors(T, out[fix]) > _HALF_TOL]:
-                p = self._polished(T, Q[i])
+                p = self._finished(T, out[i])
                 keep[i] = p is not None
                 if p is not None:
                     out[i] = p
-        return out[keep]
+        return out, keep
 
     def _errors(self, T: np.ndarray, Q: np.ndarray) -> np.ndarray:
         """(k,) max(‖Δp‖ [m], max |ΔR_ij|) of the rows Q (k, 7) by the check's FK (the arm's placements)."""
