@@ -563,8 +563,9 @@ class NearIK:
             return p, False
         mask = self._held_mask() if hold else None
         p, _ = self._polisher.finish(T, p, held=mask)
-        if self._passes(T, p[None])[0] or not resplit:
-            return p, bool(self._passes(T, p[None])[0])
+        good = bool(self._passes(T, p[None])[0])
+        if good or not resplit:
+            return p, good
         root = self._resplit(T, q, mask)
         return (p, False) if root is None else (root, True)
 

@@ -249,10 +249,7 @@ class Polisher:
         best = dist(q)
         for _ in range(_DESCENT_ITERS):
             g = w * (q - r)
-            free = ~(((q <= self.lower) & (g > 0.0)) | ((q >= self.upper) & (g < 0.0)))
-            _, J = search.error_jacobian(q)
-            _, sv, Vt = np.linalg.svd(J[:, free])
-            N = Vt[int((sv > _FLAT_RANK * sv[0]).sum()) :].T
+            free, N = self._near_null(search, q, g, _FLAT_RANK)
             step = np.zeros(q.shape[0])
             step[free] = -(N @ (N.T @ g[free]))
             if not np.abs(step).max() > _STEP_TINY:
@@ -267,6 +264,17 @@ class Polisher:
                 break
             q, best = x, dist(x)
         return q
+
+    def _near_null(self, search, q: np.ndarray, g: np.ndarray, rank: float) -> tuple[np.ndarray, np.ndarray]:
+        """Return (free (n,) bool, N): the joints −g does not push out of a bound, J's near-null basis there.
+
+        N (free joints, k): the right singular vectors of J(q)[:, free] whose singular values
+        are at most ``rank`` σ_max (and its null space).
+        """
+        free = ~(((q <= self.lower) & (g > 0.0)) | ((q >= self.upper) & (g < 0.0)))
+        _, J = search.error_jacobian(q)
+        _, sv, Vt = np.linalg.svd(J[:, free])
+        return free, Vt[int((sv > rank * sv[0]).sum()) :].T
 
     def descend_band(
         self, T: np.ndarray, q: np.ndarray, q_ref: np.ndarray, *, weights=None, tol: float
@@ -290,10 +298,7 @@ class Polisher:
             return q
         for _ in range(_BAND_ITERS):
             g = w * (q - r)
-            free = ~(((q <= self.lower) & (g > 0.0)) | ((q >= self.upper) & (g < 0.0)))
-            _, J = search.error_jacobian(q)
-            _, sv, Vt = np.linalg.svd(J[:, free])
-            N = Vt[int((sv > _BAND_RANK * sv[0]).sum()) :].T
+            free, N = self._near_null(search, q, g, _BAND_RANK)
             H = N.T @ (w[free, None] * N)
             if not N.shape[1] or not np.linalg.matrix_rank(H) == N.shape[1]:
                 break
