@@ -22,7 +22,6 @@ import math
 import os
 import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -59,20 +58,12 @@ def configuration(arm, u, small, edge, u_ref, noise):
 
 def worker(seed: int) -> None:
     """Answer pose indices read from stdin, one JSON line each: CPU seconds, distance, verified."""
+    from ik_near_heldout import rounded_iiwas
+
     import planner as pl
     from planner.ik import analytic
 
-    sys.path.insert(0, os.path.join(HERE, os.pardir, "tests"))
-    from test_ik_srs_rounded import iiwa_urdf
-
-    folder = tempfile.mkdtemp()
-    arms = {}
-    for digits in (6, 8):
-        path = os.path.join(folder, f"iiwa_{digits}.urdf")
-        with open(path, "w") as f:
-            f.write(iiwa_urdf(digits))
-        arm = pl.robots.from_urdf(path, tip="tool0")
-        arms[digits] = (arm, analytic(arm))
+    arms = {digits: (arm, analytic(arm)) for digits, arm in rounded_iiwas().items()}
     rng = np.random.default_rng(seed)
     cases: list = []
     print(json.dumps({"ready": pl.__file__}), flush=True)

@@ -31,22 +31,30 @@ SMALL = (0.0, 1e-12, 1e-10, 1e-8, 1e-6)  # |θ| of the aligning joints [rad], as
 RTB_IIWA = "xacro/kuka_description/kuka_lbr_iiwa/urdf/lbr_iiwa_14_r820.urdf"
 
 
-def arms() -> dict:
-    """Return {6, 8, "rtb"}: (arm, analytic(arm))."""
+def rounded_iiwas(digits=(6, 8)) -> dict:
+    """Return {d: arm}: pybullet's iiwa 14 written with d decimals (test_ik_srs_rounded.iiwa_urdf)."""
     import planner as pl
-    from planner.ik import analytic
-    from planner.problems.files import DATA_PACKAGES
 
     sys.path.insert(0, os.path.join(HERE, os.pardir, "tests"))
     from test_ik_srs_rounded import iiwa_urdf
 
     folder = tempfile.mkdtemp()
     out = {}
-    for digits in (6, 8):
-        path = os.path.join(folder, f"iiwa_{digits}.urdf")
+    for d in digits:
+        path = os.path.join(folder, f"iiwa_{d}.urdf")
         with open(path, "w") as f:
-            f.write(iiwa_urdf(digits))
-        out[digits] = pl.robots.from_urdf(path, tip="tool0")
+            f.write(iiwa_urdf(d))
+        out[d] = pl.robots.from_urdf(path, tip="tool0")
+    return out
+
+
+def arms() -> dict:
+    """Return {6, 8, "rtb"}: (arm, analytic(arm))."""
+    import planner as pl
+    from planner.ik import analytic
+    from planner.problems.files import DATA_PACKAGES
+
+    out = rounded_iiwas()
     dist = importlib.metadata.distribution("rtb-data")
     out["rtb"] = pl.robots.from_urdf(
         os.fspath(dist.locate_file(f"{DATA_PACKAGES['rtb-data']}/{RTB_IIWA}")), tip="tool0"
