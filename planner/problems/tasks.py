@@ -611,11 +611,10 @@ def _named(problem: Problem, task: Task, scenes: list, exc: PlannerError) -> Pla
     from planner.errors import Unreachable
     from planner.planning.goals import goal_configurations
 
-    points = _point_names(task)
     targets = [v.value for v in task.via] + [task.target]
-    for (what, key), target, scene in zip(points, targets, scenes, strict=True):
-        if not isinstance(exc, Unreachable):  # the start in collision, a leg not solved, ...
-            break
+    points = zip(_point_names(task), targets, scenes, strict=True)
+    # (any other failure, the start in collision or a leg not solved, is the row's)
+    for (what, key), target, scene in points if isinstance(exc, Unreachable) else ():
         if target.shape != (4, 4):
             continue
         model = scene if isinstance(scene, CollisionModel) else CollisionModel(problem.arm, scene)
