@@ -68,9 +68,15 @@ CASES = [
 ]
 
 
-def _checked(arm, traj):
+def _checked(arm, traj, kwargs):
     assert traj.info["solver"] == "newton" and traj.info["kkt_residual"] <= 1e-7
     assert all(rec["error"] <= 1e-9 for rec in traj.info["via"]) and traj.info["target_error"] <= 1e-9
+    # the same by the arm's FK of the motion itself: each hand position at its via time, the end
+    for via, rec in zip(kwargs["via"], traj.info["via"], strict=True):
+        assert np.linalg.norm(arm.position(traj.at(rec["t"])[0]) - via.value) <= 1e-9
+        if via.t is not None:
+            assert rec["t"] == pytest.approx(via.t, abs=1e-12)
+    assert np.linalg.norm(arm.position(traj.q[-1]) - kwargs["target"]) <= 1e-9
     q = traj.at(np.linspace(0.0, traj.duration, 2001))[0]
     assert np.all(q >= arm.lower) and np.all(q <= arm.upper)
 
@@ -79,7 +85,7 @@ def _checked(arm, traj):
 def test_newton_solves_the_held_out_case(name, seed, kind):
     arm = held_out_arm(name)
     q0, kwargs = via_case(arm, seed, kind)
-    _checked(arm, min_jerk(arm, q0, **kwargs))
+    _checked(arm, min_jerk(arm, q0, **kwargs), kwargs)
 
 
 @pytest.mark.slow
@@ -96,6 +102,6 @@ def test_the_held_out_case_is_no_worse_than_the_whole_nlp(request, monkeypatch, 
     arm = held_out_arm(name)
     q0, kwargs = via_case(arm, seed, kind)
     fast = min_jerk(arm, q0, **kwargs)
-    _checked(arm, fast)
+    _checked(arm, fast, kwargs)
     _whole_nlp(monkeypatch)
     _no_worse_than_the_whole_nlp(arm, fast, min_jerk(arm, q0, **kwargs))
