@@ -74,6 +74,7 @@ import contextlib
 import functools
 import hashlib
 import json
+import math
 import os
 import re
 import time
@@ -608,6 +609,30 @@ _BEZIER = np.array([[1.0, 4.0, 1.0, 0.0], [0.0, 4.0, 2.0, 0.0], [0.0, 2.0, 4.0, 
 _LAST_KNOT = np.array([0.0, 1.0, 4.0, 1.0]) / 6.0
 
 
+def _reduced(row: dict[int, int], echelon: dict[int, dict[int, int]]) -> dict[int, int]:
+    """Return the integer ``row`` {column: value} reduced by ``echelon`` rows (by leading column); {} if 0.
+
+    Each step takes the row's leading column: where an echelon row e leads there, the row
+    becomes e_lead row − row_lead e (exact), divided by the gcd of its entries; else the row
+    is returned (its leading column is no echelon row's, so it is not in their span).
+    """
+    row = dict(row)
+    while row:
+        lead = min(row)
+        e = echelon.get(lead)
+        if e is None:
+            return row
+        a, b = e[lead], row[lead]
+        out = {c: a * v for c, v in row.items()}
+        for c, v in e.items():
+            out[c] = out.get(c, 0) - b * v
+        row = {c: v for c, v in out.items() if v}
+        divisor = math.gcd(*row.values()) if row else 1
+        if divisor > 1:
+            row = {c: v // divisor for c, v in row.items()}
+    return row
+
+
 class _Bounds:
     """The whole NLP's joint-limit bounds lo ≤ b(C) ≤ hi on the Bézier points, and the active set.
 
@@ -643,7 +668,16 @@ class _Bounds:
             self.points[np.arange(self.k.size), self.k + a] = self.coef[:, a]
         # rows()'s Jacobians, by (point, joint)
         self._jacobians: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-        self._determined: dict[tuple[frozenset, int], bool] = {}  # determined()'s answers, by points
+        self._determined: dict[tuple[tuple, int], bool] = {}  # determined()'s answers, by points
+        # every point's support on the variable blocks: its first and last nonzero column (−1, −2: none)
+        nonzero = self.coefficient_matrix != 0.0
+        used = nonzero.any(axis=1)
+        self._first = np.where(used, nonzero.argmax(axis=1), -1).tolist()
+        self._last = np.where(used, self.P - 1 - nonzero[:, ::-1].argmax(axis=1), -2).tolist()
+        # the same coefficients × 6 as integers (sixths to rounding), {column: value}: _spanned's
+        sixfold = np.rint(6.0 * self.coefficient_matrix)
+        assert np.allclose(sixfold, 6.0 * self.coefficient_matrix, rtol=0.0, atol=1e-12)
+        self._integer_rows = [{int(c): int(row[c]) for c in np.nonzero(row)[0]} for row in sixfold]
         self._values: tuple[bytes, np.ndarray] = b"", np.zeros(0)  # values()' last C and its points
         self._stacked: tuple[tuple, tuple] = (), ()  # stacked()'s last active set and its arrays
         self._rows: tuple[tuple, np.ndarray] = (), np.zeros(0)  # jacobian_rows()' last active set and rows
@@ -737,29 +771,65 @@ class _Bounds:
         exact to rounding and any other point is ≥ ~0.1 away). Asked only of a point about to
         join the set (:func:`_qp_step`, :meth:`activate_beyond`): a step's QP changes the set
         by one bound at a time, and a mask of every determined point, rebuilt at each change,
-        took 76 of 534 ms CPU on the benchmark's given-time seed 4 (785 rebuilds). The answers
-        are kept by (held points, p) (the coefficients are the same for every joint): the
-        steps of a run ask the same ones again (~30 µs each, the SVD).
+        took 76 of 534 ms CPU on the benchmark's given-time seed 4 (785 rebuilds).
+
+        Only the held points linked to c_p's support count (:meth:`_linked`): held rows whose
+        supports form a chain of overlaps apart from it span vectors on other columns, which no
+        combination equal to c_p uses. The answers are kept by (those points, p) (the same
+        coefficients for every joint): a bound joining elsewhere leaves them as they were
+        (ARMAR's 5 given-time held-out sets, seeds 0–4: 1 721 SVDs of ~45 µs with the whole
+        held set as the key, 114 of 1 835 asked found kept).
         """
         held = [pp for pp, jj, _ in self.active if jj == j]
         if not held:
             return False
-        key = (frozenset(held), p)  # the same coefficients for every joint: the answer by points
+        key = (self._linked(held, p), p)
         if key not in self._determined:
-            self._determined[key] = self._spanned(held, p)
+            self._determined[key] = bool(key[0]) and self._spanned(list(key[0]), p)
         return self._determined[key]
 
+    def _linked(self, held: list[int], p: int) -> tuple[int, ...]:
+        """Return the held points (sorted) whose supports reach point p's through overlapping supports.
+
+        Supports as column ranges [first, last] (:attr:`_first`, :attr:`_last`); the held
+        points' ranges merged where they share a column, and the merged groups that share one
+        with p's range kept.
+        """
+        first, last = self._first, self._last
+        lo, hi = first[p], last[p]
+        out: list[int] = []
+        group: list[int] = []
+        group_lo, end = 0, -3
+        for q in sorted(held, key=first.__getitem__):
+            if first[q] < 0:  # no variable column: spans nothing
+                continue
+            if first[q] > end:  # a new group: keep the last where it meets p's range
+                if group and group_lo <= hi and end >= lo:
+                    out += group
+                group, group_lo, end = [], first[q], last[q]
+            group.append(q)
+            end = max(end, last[q])
+        if group and group_lo <= hi and end >= lo:
+            out += group
+        return tuple(sorted(out))
+
     def _spanned(self, held: list[int], p: int) -> bool:
-        """Tell whether point p's coefficients combine the ``held`` points' (:meth:`determined`)."""
-        rows = self.coefficient_matrix[held]
-        support = np.any(rows != 0.0, axis=0)
-        c = self.coefficient_matrix[p]
-        if np.any(c[~support] != 0.0):
-            return False
-        _, sigma, vt = np.linalg.svd(rows[:, support], full_matrices=False)
-        basis = vt[sigma > sigma[0] * max(rows.shape) * np.finfo(float).eps]
-        inside = c[support]
-        return bool(np.linalg.norm(inside - (inside @ basis.T) @ basis) <= 1e-10 * np.linalg.norm(inside))
+        """Tell whether point p's coefficients combine the ``held`` points' (:meth:`determined`), exactly.
+
+        In integers (the coefficients × 6, :attr:`_integer_rows`): the held rows brought to
+        echelon form by fraction-free elimination on their leading columns (a row r with the
+        leading column of an echelon row e becomes e_lead r − r_lead e, divided by the gcd of
+        its entries), then c_p reduced by them the same way: spanned where it vanishes. The
+        rows have ≤ 3 adjacent columns, so the elimination stays within them. (An SVD test of
+        ‖c_p − VᵀV c_p‖ ≤ 10⁻¹⁰ ‖c_p‖ answered "no" on a chain of 16 held knots whose rows span
+        c_p's columns: their smallest singular value 1.9·10⁻⁷ left a residual of 9.6·10⁻¹¹.)
+        """
+        echelon: dict[int, dict[int, int]] = {}
+        for q in held:
+            row = _reduced(self._integer_rows[q], echelon)
+            if row:
+                echelon[min(row)] = row
+        return not _reduced(self._integer_rows[p], echelon)
 
     def activate_beyond(self, C: np.ndarray) -> bool:
         """Add every inactive point beyond its bound by more than :data:`_BEYOND`; tell whether any.
