@@ -51,10 +51,12 @@ from planner._atomic import atomic_path
 from planner.errors import PlannerWarning
 
 __all__ = [
+    "AVX2_FLAGS",
     "cache_dir",
     "cache_problem",
     "compile_enabled",
     "compile_library",
+    "cpu_runs_avx2",
     "file_digest",
     "load_library",
     "packaged_library",
@@ -65,6 +67,27 @@ __all__ = [
 
 UNUSED_DAYS = 30.0
 """A cached library unused for this many days [d] is removed when a library of its name is built."""
+
+
+#: The flags of the AVX2 builds (the collision kernel's, the trajectory optimizer's derivatives):
+#: VEX-encoded instructions, no fused multiply-add, so every double is the same IEEE operation in
+#: the same order as in the baseline build and the two agree bit for bit.
+AVX2_FLAGS = "-mavx2 -ffp-contract=off"
+
+
+def cpu_runs_avx2() -> bool:
+    """Tell whether this CPU and its OS run AVX2 instructions (NumPy's run-time CPU detection).
+
+    False where NumPy does not say (another architecture, or a NumPy without the table).
+    """
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:  # NumPy 1.x
+        try:
+            from numpy.core._multiarray_umath import __cpu_features__ as features
+        except ImportError:
+            return False
+    return bool(features.get("AVX2", False))
 
 
 def cache_dir() -> str:

@@ -57,7 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner._checks import MAX_MAGNITUDE
-from planner._native import compile_enabled, compile_library, load_library, packaged_library
+from planner._native import AVX2_FLAGS, compile_enabled, compile_library, load_library, packaged_library
 from planner.collision.shapes import Shape
 from planner.errors import InvalidInput
 
@@ -89,7 +89,6 @@ _BUILDS: dict = {}  # {} before the first attempt, then {"generic": CDLL or None
 #: The second build of the kernel, taken where the CPU runs AVX2 (x86-64): wider encodings of the
 #: same operations, never contracted into fused multiply-adds (so its results are bit for bit
 #: the generic build's).
-AVX2_FLAGS = "-mavx2 -ffp-contract=off"
 AVX2_NAME = "distance_avx2"
 
 #: The codes of the solid kinds in the kernel.

@@ -376,7 +376,7 @@ def _library_key(arm, label: str) -> str:
         "arm": nlp._arm_record(arm)[:4],
         "casadi": ca.__version__,  # type: ignore[attr-defined]  # casadi.pyi omits __version__
         "sources": [file_digest(path) for path in sources],
-        "cflags": nlp._CFLAGS,
+        "cflags": nlp._cflags(),
     }
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:32]
 

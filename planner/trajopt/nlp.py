@@ -23,12 +23,12 @@ faster (benchmarks/trajopt.md). The per-interval Hessian h(JᵀJ + Σ_c r_c ∇�
 Gauss-point residuals r (~8.6·10⁴ SX instructions for ARMAR with the Taylor-mode jerk,
 ~6·10⁵ with nested derivatives of ``fk_symbolic``) is what an iteration costs. So the
 interval cost (with its Jacobian, for the gradient) and Hessian are compiled to C once per
-arm by the system C compiler (``cc -O1``; benchmarks/trajopt.md measures the build and
-the interpreted and compiled evaluations) and cached on disk (``$PLANNER_CACHE_DIR``, else
-``~/.cache/planner``); without a compiler, or with ``PLANNER_COMPILE=0``, the SX
-functions are used (the same values: tested). ``info["derivatives"]`` says which ran.
-A seed's multipliers, when it is an IPOPT result of the same transcription, warm-start
-IPOPT (:meth:`HandNLP.solve`).
+arm by the system C compiler (``cc -O1``, AVX2-encoded where the CPU runs it: :func:`_cflags`;
+benchmarks/trajopt.md measures the build and the interpreted and compiled evaluations) and
+cached on disk (``$PLANNER_CACHE_DIR``, else ``~/.cache/planner``); without a compiler, or
+with ``PLANNER_COMPILE=0``, the SX functions are used (the same values: tested).
+``info["derivatives"]`` says which ran. A seed's multipliers, when it is an IPOPT result of
+the same transcription, warm-start IPOPT (:meth:`HandNLP.solve`).
 
 Terminal conditions: ``"q"`` (final configuration fixed by bounds, no constraint),
 ``"position"`` p(q_{K−1}) = target, or ``"pose"``: position and the orientation error
@@ -64,10 +64,12 @@ from typing import Any
 import numpy as np
 
 from planner._native import (
+    AVX2_FLAGS,
     cache_dir,
     cache_problem,
     compile_enabled,
     compile_library,
+    cpu_runs_avx2,
     file_digest,
     read_checked,
     store_checked,
@@ -94,6 +96,19 @@ _IPOPT = {
     "ipopt.honor_original_bounds": "yes",
 }
 _CFLAGS = "-O1 -fPIC -shared"
+
+
+def _cflags() -> str:
+    """Return the compiler flags of the derivatives: :data:`_CFLAGS`, with AVX2's where the CPU runs it.
+
+    :data:`planner._native.AVX2_FLAGS` (VEX-encoded scalar code, no fused multiply-add: the same
+    values bit for bit). ARMAR's interval Hessians (49 at 50 knots) took 1.0 ms instead of 1.5
+    (median of 200, load ~9; benchmarks/trajopt.md), and built in 10.5 s instead of 16: VEX
+    encoding avoids the SSE conversions' false dependencies on the registers' upper halves.
+    """
+    return f"{_CFLAGS} {AVX2_FLAGS}" if cpu_runs_avx2() else _CFLAGS
+
+
 _WARM = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-6}
 #: The warm solver's further options for an NLP with via rows. Its warm solves are the trials
 #: of the free-time search (:func:`planner.trajopt.via.search`; min_jerk starts a via NLP cold
@@ -263,7 +278,7 @@ def _compiled(functions, name: str, *, differentiated=()):
     """Compile the SX ``functions`` into CasADi externals: (externals, library path), or None.
 
     The SX ``functions`` as CasADi externals of one shared library compiled by the system
-    C compiler (``cc -O1``), those also in ``differentiated`` with their Jacobian
+    C compiler (:func:`_cflags`), those also in ``differentiated`` with their Jacobian
     ``jac_<name>`` (which CasADi finds and uses for gradients); cached on disk under the
     hash of the generated C, so each arm compiles once per machine (the build times are
     in benchmarks/trajopt.md). Returns None (the caller keeps
@@ -280,7 +295,8 @@ def _compiled(functions, name: str, *, differentiated=()):
         for fn in differentiated:
             gen.add(fn.jacobian())
         gen.generate(folder + os.sep)
-        library = compile_library(os.path.join(folder, f"{name}.c"), name, flags=_CFLAGS, salt=ca.__version__)  # type: ignore[attr-defined]  # casadi.pyi omits __version__
+        salt = ca.__version__  # type: ignore[attr-defined]  # casadi.pyi omits __version__
+        library = compile_library(os.path.join(folder, f"{name}.c"), name, flags=_cflags(), salt=salt)
         return None if library is None else ([ca.external(fn.name(), library) for fn in functions], library)
     except RuntimeError:
         return None
@@ -978,7 +994,7 @@ def nlp_key(
         "warm": sorted((k, repr(v)) for k, v in _WARM.items()),
         "trial": sorted((k, repr(v)) for k, v in _TRIAL.items()),
         "derivatives": derivatives,
-        "cflags": _CFLAGS,
+        "cflags": _cflags(),
     }
     text = json.dumps(record, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:32], derivatives
