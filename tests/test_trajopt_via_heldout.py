@@ -65,6 +65,7 @@ CASES = [
     ("panda", 3, "given"),
     ("iiwa14", 2, "given"),
     ("panda", 2, "free"),
+    ("iiwa14", 3, "free"),  # Gauss–Newton steps cut to α ≤ 1/32 until damped (hand_newton._SHORT)
 ]
 
 

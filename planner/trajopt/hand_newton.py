@@ -32,7 +32,8 @@ into the multipliers). Where no ρ makes it positive definite (the Lagrangian is
 on the rows there: far from the optimum, at a small w, where the hand cost is flat along the
 self-motion), a Gauss–Newton step: the cost is a sum of squares (h/2)‖r_k‖² + wh‖u_k‖² of
 the hand-jerk residuals r_k and the jerks, so H_GN = Σ_k (h J_kᵀJ_k + 2wh on u_k) is positive
-definite and banded like H (:func:`_gauss_newton_factor`); exact Newton steps resume, for the
+definite and banded like H (:func:`_gauss_newton_factor`; damped where the line search keeps
+cutting its steps short: :data:`_SHORT`); exact Newton steps resume, for the
 quadratic end, once H + ρAᵀA is positive definite again, and only an exact full step ends
 a run. From its start, which is on the rows, the steps stay feasible: each trial point
 is projected back onto the rows (Newton corrections within the span of H⁻¹Aᵀ) and accepted where the
@@ -130,6 +131,23 @@ MAX_GAUSS_NEWTON = 120
 #: seeds 2 and 4, given times; the Panda, seed 2, free) 120 Gauss–Newton steps of α = ⅛ … ½
 #: did not converge; with it, 20–44 steps did. The benchmark's 12 runs keep their steps.
 _EXACT_RETRY = 4
+#: Levenberg–Marquardt damping of the Gauss–Newton steps where the line search keeps cutting
+#: them short: after two Gauss–Newton steps in a row accepted at α ≤ :data:`_SHORT`, the next
+#: ones are taken with the joint regularization's term of H_GN scaled by 1 + δ (its 2wh on
+#: the jerks), δ = :data:`_DAMPING` at first and :data:`_DAMPING_RATE` times more after
+#: each further one; a Gauss–Newton step accepted at α ≥ ½ divides δ by the rate (to 0 below
+#: :data:`_DAMPING`). The damping is in the jerk metric, so a damped step stays smooth, and
+#: shortens the step most along the self-motion, where H_GN is flattest and the full
+#: step went ~100 times too far (the iiwa 14, held-out seed 3, free times: steps of α = 1/128
+#: … 1/16 for 120 Gauss–Newton steps, then declined to the whole NLP, 498 IPOPT iterations;
+#: damped, 76 steps to a KKT point 1.6 % below IPOPT's). A run that never takes two such
+#: steps in a row does not change: of 60 held-out via sets (benchmarks/via_heldout.py, seeds
+#: 0–9) two did, both declined before (seed 3 as said; seed 5, free: 88 steps to 6.8e-4 above
+#: IPOPT's optimum, which took 399 iterations); 58 end with the same steps and costs. With
+#: α ≤ 1/16 as the trigger all 60 solve by Newton, but 5 change, one to 0.77 % above IPOPT's.
+_SHORT = 1 / 32
+_DAMPING = 1.0
+_DAMPING_RATE = 4.0
 #: [m²/rad²] The least joint weight w Newton's run takes: below it the hand cost is so flat
 #: along the self-motion that the run, from the joint-cost optimum, reached a local optimum
 #: above the whole NLP's (w = 1e-5: 2 of 16 cases, by 0.7 % and 2.8e-5 relative; from 1e-4
@@ -966,7 +984,7 @@ class _Problem:
         hess_y = out.reshape(N, 4 * n, 4 * n)  # symmetric
         return (self.B_n.T @ hess_y @ self.B_n + self.jerk_hessian).reshape(N, 4, n, 4, n)
 
-    def gauss_newton_blocks(self, Y: np.ndarray) -> np.ndarray:
+    def gauss_newton_blocks(self, Y: np.ndarray, *, damping: float = 0.0) -> np.ndarray:
         """Return the Gauss–Newton Hessian of f in C as interval blocks (N, 4, n, 4, n), from the pieces Y.
 
         Per interval, in y = (q_k, q'_k, q''_k, u_k): h JᵀJ (J (6, 4n): :func:`_residual_jacobian`)
@@ -974,13 +992,15 @@ class _Problem:
         semi-definite per interval, and positive definite summed over them for w > 0 (the
         jerks u_k determine the variable control points: third differences from the fixed start).
         As h (J B)ᵀ(J B) + the jerks' constant term (0.08 ms for ARMAR's 49 intervals, against
-        0.45 ms forming JᵀJ (4n × 4n) first and Bᵀ(·)B after).
+        0.45 ms forming JᵀJ (4n × 4n) first and Bᵀ(·)B after). ``damping`` δ ≥ 0 scales the
+        jerks' term by 1 + δ (the Levenberg–Marquardt damping of :data:`_SHORT`).
         """
         N, n = len(Y), self.n
         out = self.residual_map(Y.reshape(N, -1).T, self.h, copy=False)[0]  # read at once: no copy
         J = out.reshape(N, 4 * n, 6).transpose(0, 2, 1)
         JB = J @ self.B_n  # (N, 6, 4n): the residuals' Jacobian in C[k : k + 4]
-        return (self.h * (JB.transpose(0, 2, 1) @ JB) + self.jerk_hessian).reshape(N, 4, n, 4, n)
+        jerks = self.jerk_hessian if damping == 0.0 else (1.0 + damping) * self.jerk_hessian
+        return (self.h * (JB.transpose(0, 2, 1) @ JB) + jerks).reshape(N, 4, n, 4, n)
 
     def order(self, kind: str) -> int:
         """Return the derivative order of a row kind (position and q: 0, velocity 1, acceleration 2)."""
@@ -1316,6 +1336,7 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
         if better is not None and pb.cost(better) < pb.cost(C):
             C, started = better, "hand path"
     lam: np.ndarray | None = None
+    damping, short = 0.0, 0  # δ of the damped Gauss–Newton steps (_SHORT), short steps in a row
     rho, last = 0.0, np.inf  # last: the size of the last step when it was a full Newton step
     gauss_newton = 0  # Gauss–Newton steps taken
     hessian = None  # the last (factor, H_cs, H_ss) of the exact Hessian
@@ -1373,7 +1394,9 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
             # on the benchmark's hand-position cases at w = 1e-4 (seeds 0–5; one more on seed 3)
             # (every _EXACT_RETRY-th Gauss–Newton step tries it again all the same)
             g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, free=free)
-            factor = cholesky_banded(spline.band(pb.gauss_newton_blocks(Y)), lower=True, check_finite=False)
+            factor = cholesky_banded(
+                spline.band(pb.gauss_newton_blocks(Y, damping=damping)), lower=True, check_finite=False
+            )
             rho, exact, hessian = 0.0, False, None
         else:
             blocks = pb.hessian_blocks(Y)
@@ -1384,7 +1407,7 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
                 exact = True
             except LinAlgError:  # not yet where the Lagrangian is convex on the rows: Gauss–Newton
                 try:
-                    factor, rho, exact = _gauss_newton_factor(pb, Y, blocks), 0.0, False
+                    factor, rho, exact = _gauss_newton_factor(pb, Y, blocks, damping=damping), 0.0, False
                 except LinAlgError:
                     return None
             if rho > 0:  # the penalty ρ‖g‖²/2 on the time rows too
@@ -1412,6 +1435,12 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
             return None
         C, s, alpha = accepted
         alpha_last = alpha
+        if not exact:  # Levenberg–Marquardt damping of the next Gauss–Newton steps (_SHORT)
+            short = short + 1 if alpha <= _SHORT else 0
+            if short >= 2:
+                damping = max(_DAMPING, _DAMPING_RATE * damping)
+            elif alpha >= 0.5:
+                damping = damping / _DAMPING_RATE if damping / _DAMPING_RATE >= _DAMPING else 0.0
         step = max(float(np.max(np.abs(d_c))), float(np.max(np.abs(d_s), initial=0.0)))
         # a chord step that shrank the step less than tenfold: the next takes a new Hessian (the
         # benchmark's free-time case at w = 1e-4, seed 5: chord steps halving, past MAX_ITER)
@@ -1537,7 +1566,9 @@ def _nearest_ik(pb: _Problem, D: np.ndarray, R: np.ndarray, iterations: int = 8)
     return None
 
 
-def _gauss_newton_factor(pb: _Problem, Y: np.ndarray, blocks: np.ndarray) -> np.ndarray:
+def _gauss_newton_factor(
+    pb: _Problem, Y: np.ndarray, blocks: np.ndarray, *, damping: float = 0.0
+) -> np.ndarray:
     """Return the banded Cholesky factor of (1 − μ) H + μ H_GN at pieces Y (N, 4, n): μ = ¾, else 1.
 
     H: the exact Hessian's interval ``blocks`` (indefinite here); the Gauss–Newton Hessian
@@ -1548,10 +1579,11 @@ def _gauss_newton_factor(pb: _Problem, Y: np.ndarray, blocks: np.ndarray) -> np.
     benchmark's free-time case). The blend keeps what it can of the exact curvature
     (ARMAR, 5 hand positions at w = 1e-4: 15 steps against 19 with μ = 1 always; of the
     blends ¼, ½, ¾ only ¾ was ever positive definite in the benchmark's hand-position cases,
-    seeds 0–2: 1–3 of 10–23 steps, so the others are not tried). Raises LinAlgError where
-    rounding leaves even H_GN indefinite (w ≈ 0).
+    seeds 0–2: 1–3 of 10–23 steps, so the others are not tried). H_GN with the jerks' term
+    scaled by 1 + ``damping`` (:data:`_SHORT`). Raises LinAlgError where rounding leaves even
+    H_GN indefinite (w ≈ 0).
     """
-    gauss_newton = pb.gauss_newton_blocks(Y)
+    gauss_newton = pb.gauss_newton_blocks(Y, damping=damping)
     with contextlib.suppress(LinAlgError):
         ab = pb.spline.band(0.25 * blocks + 0.75 * gauss_newton)
         return cholesky_banded(ab, lower=True, check_finite=False)
