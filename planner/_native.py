@@ -80,14 +80,16 @@ def cpu_runs_avx2() -> bool:
 
     False where NumPy does not say (another architecture, or a NumPy without the table).
     """
-    try:
-        from numpy._core._multiarray_umath import __cpu_features__ as features
-    except ImportError:  # NumPy 1.x
+    import importlib
+
+    for module in ("numpy._core._multiarray_umath", "numpy.core._multiarray_umath"):  # NumPy 2, 1
         try:
-            from numpy.core._multiarray_umath import __cpu_features__ as features
+            features = getattr(importlib.import_module(module), "__cpu_features__", None)
         except ImportError:
-            return False
-    return bool(features.get("AVX2", False))
+            continue
+        if isinstance(features, dict):
+            return bool(features.get("AVX2", False))
+    return False
 
 
 def cache_dir() -> str:
