@@ -226,7 +226,8 @@ def _export_reads_back(tmp_path, capsys, traj, saved: Path) -> None:
         capsys.readouterr()
         t, P, V, A = _read_points(out)
         steps = np.diff(t)
-        assert t[0] == 0.0 and abs(t[-1] - traj.duration) <= 5e-10
+        # the last point at the duration rounded down to the nanosecond (planner.export.points)
+        assert t[0] == 0.0 and -1e-12 <= traj.duration - t[-1] < 1e-9 + 1e-12
         np.testing.assert_allclose(steps[:-1], 1e-3, rtol=0, atol=1e-9)
         assert 0.0 < steps[-1] <= 1e-3 + 1e-9
         q, qd, qdd = traj.at(np.minimum(t, traj.duration))[:3]
