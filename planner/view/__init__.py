@@ -2,14 +2,17 @@
 
     view = planner.view.show(traj, arm, scene=scene)     # in Jupyter: displayed inline
     planner.view.write_html(traj, arm, "motion.html", scene=scene)
+    planner.view.show(traj, arm, scene=problem.scene, grasp=problem.task.grasp)  # a pick-and-place
 
 The page draws the arm's meshes (its URDF visuals where readable, else its collision geometry)
 moving along ``traj``, the scene's objects, the hand's path, and the certified minimum
 clearance when the trajectory carries a certificate (:func:`planner.plan` records one), with
-play, pause, a time slider and the time. It is one file that loads nothing from the network:
-three.js (vendored, MIT) and the data are inlined, compressed; the joint poses are computed
-here, per frame, so the page only sets matrices (:mod:`planner.view.frames`,
-:mod:`planner.view.page`). ``docs/view.md`` says why this is not meshcat.
+play, pause, a time slider and the time; with ``grasp``, the object of a pick-and-place where
+it stands, carried by the hand from t_pick to t_place, and where it was left. It is one file
+that loads nothing from the network: three.js (vendored, MIT) and the data are inlined,
+compressed; the joint poses (and the grasped object's) are computed here, per frame, so the
+page only sets matrices (:mod:`planner.view.frames`, :mod:`planner.view.page`).
+``docs/view.md`` says why this is not meshcat.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ def show(
     arm,
     *,
     scene=None,
+    grasp=None,
     certificate=None,
     min_clearance=None,
     urdf=None,
@@ -44,6 +48,13 @@ def show(
         The arm, with its collision geometry (:func:`planner.robots.from_urdf`) or a URDF.
     scene : planner.collision.Scene, optional
         Objects to draw, in the arm's base frame.
+    grasp : planner.problems.tasks.Grasp, optional
+        The object of a pick-and-place (``problem.task.grasp``): drawn at ``grasp.pick @ S``
+        before ``t_pick``, at the hand's pose (the arm's FK of ``traj.at(t)``) times S between
+        ``t_pick`` and ``t_place``, at ``grasp.place @ S`` after (S each shape's pose in the
+        hand frame; times from the motion's start); a grasped scene object (``from_scene``)
+        is not drawn with the scene too. The hand must be at the pick and place poses at those
+        times (:func:`planner.view.frames.checked_grasp`).
     certificate : planner.collision.Certificate, optional
         Shows its ``min_clearance`` when ``ok`` (default: the one in ``traj.info``).
     min_clearance : float, optional
@@ -67,12 +78,15 @@ def show(
     Raises
     ------
     InvalidInput
-        A trajectory of other joints, nothing to draw, a bad option, or a page over budget.
+        A trajectory of other joints, nothing to draw, a bad option, a grasp that is not the
+        trajectory's (its times beyond the duration, the hand elsewhere at them), or a page
+        over budget.
     """
     return build(
         traj,
         arm,
         scene=scene,
+        grasp=grasp,
         certificate=certificate,
         min_clearance=min_clearance,
         urdf=urdf,

@@ -13,8 +13,8 @@ from planner._checks import as_label, as_path, check_instance, check_number
 from planner.errors import InvalidInput
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
-from planner.view.drawables import Drawable, arm_drawables, scene_drawables
-from planner.view.frames import MAX_FRAMES, motion_frames
+from planner.view.drawables import Drawable, arm_drawables, grasp_drawables, scene_drawables
+from planner.view.frames import MAX_FRAMES, checked_grasp, held_frames, motion_frames
 from planner.view.page import render
 
 __all__ = ["View", "build", "clearance_of"]
@@ -132,6 +132,7 @@ def build(
     arm: Arm,
     *,
     scene=None,
+    grasp=None,
     certificate=None,
     min_clearance=None,
     urdf=None,
@@ -140,32 +141,47 @@ def build(
     max_frames: int = MAX_FRAMES,
     title: str | None = None,
 ) -> View:
-    """Return the :class:`View` of ``traj`` played by ``arm`` (:func:`planner.view.show`)."""
+    """Return the :class:`View` of ``traj`` played by ``arm`` (:func:`planner.view.show`).
+
+    With ``grasp``, the page plays one more frame after the arm's n joint frames: the frame
+    H(t_f) carrying the grasped object (:func:`planner.view.frames.held_frames`), its items on
+    joint n + 1 (header ``bodies`` = 1).
+    """
     check_instance(traj, "traj", Trajectory, "a planner.Trajectory")
     check_instance(arm, "arm", Arm, "a planner.robots.Arm")
     title = as_label(title, "title") if title is not None else f"{arm.name}: {traj.duration:.3f} s"
     if urdf is not None:
         urdf = as_path(urdf, "urdf")
     clearance = clearance_of(traj, certificate=certificate, min_clearance=min_clearance)
+    if grasp is not None:
+        grasp = checked_grasp(grasp, traj, arm)
     robot, source = arm_drawables(arm, urdf=urdf, visual=visual)
-    world = scene_drawables(scene)
+    world = scene_drawables(scene, without=grasp.name if grasp is not None and grasp.from_scene else None)
     motion = motion_frames(traj, arm, fps=fps, max_frames=max_frames)
     F = motion.times.shape[0]
+    poses = motion.poses[:, 1:]  # (F, n, 4, 4): T_1 … T_n, then H when carrying
+    if grasp is not None:
+        world += grasp_drawables(grasp, arm.n + 1)
+        held = held_frames(motion, arm, grasp, float(traj.t[0]))
+        poses = np.concatenate([poses, held[:, None]], axis=1)
     arrays: list[np.ndarray] = [
         motion.times.astype(np.float32),
-        motion.poses[:, 1:, :3, :].astype(np.float32),  # (F, n, 3, 4): T_1 … T_n
+        poses[:, :, :3, :].astype(np.float32),  # (F, n [+ 1], 3, 4)
         _hand_path(traj, arm, F).astype(np.float32),
     ]
     items, meshes = _arrays_of(robot + world, arrays)
     details = f"{arm.n} joints · {traj.duration:.3f} s · {F} frames · {source} meshes" + (
         f" · scene: {len(scene)} objects" if scene is not None else ""
     )
+    if grasp is not None:
+        details += f" · carries {grasp.name} from {grasp.t_pick:.3f} to {grasp.t_place:.3f} s"
     if clearance is None:
         text = "no clearance certificate"
     else:
         text = f"certified min clearance: {1e3 * clearance:.2f} mm"
     header = {
         "joints": arm.n,
+        "bodies": 0 if grasp is None else 1,
         "frames": F,
         "duration": traj.duration,
         "times": 0,

@@ -14,6 +14,12 @@ and so is every link when ``visual`` is False or the visual meshes together exce
 The scene
 ---------
 Every shape of every :class:`~planner.collision.SceneObject`, in the arm's base frame.
+
+The grasped object
+------------------
+The shapes of a pick-and-place's :class:`~planner.problems.tasks.Grasp`, posed in the hand
+frame, on the frame that carries them (:func:`planner.view.frames.held_frames`), in
+:data:`GRASP_COLOR`; a grasped scene object is not drawn again with the scene.
 """
 
 from __future__ import annotations
@@ -29,7 +35,7 @@ from planner.collision.shapes import Shape
 from planner.errors import InvalidInput
 from planner.robots.arm import Arm
 
-__all__ = ["Drawable", "arm_drawables", "scene_drawables", "MAX_VISUAL_TRIANGLES"]
+__all__ = ["Drawable", "arm_drawables", "grasp_drawables", "scene_drawables", "MAX_VISUAL_TRIANGLES"]
 
 #: Most triangles of all visual meshes together: beyond, the collision meshes are drawn (a page
 #: stays well under 10 MB; the Panda's collision meshes have ~10,000).
@@ -39,6 +45,8 @@ MAX_VISUAL_TRIANGLES = 400_000
 #: objects.
 LINK_COLORS = ((0.90, 0.91, 0.93, 1.0), (0.62, 0.66, 0.72, 1.0))
 SCENE_COLOR = (0.80, 0.55, 0.30, 0.55)
+#: Colour of the grasped object: opaque, a blue neither the links nor the scene have.
+GRASP_COLOR = (0.10, 0.40, 0.90, 1.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,7 +56,8 @@ class Drawable:
     Attributes
     ----------
     joint : int
-        The frame it moves with: 0 … n for the arm, −1 for the scene.
+        The frame it moves with: 0 … n for the arm, −1 for the scene, n + 1 for the grasped
+        object (the frame that carries it, :func:`planner.view.frames.held_frames`).
     shape : Shape
         Its geometry, posed in that frame [m].
     color : tuple of 4 floats
@@ -217,10 +226,22 @@ def arm_drawables(arm: Arm, *, urdf=None, visual: bool = True) -> tuple[list[Dra
     return out, source
 
 
-def scene_drawables(scene: Scene | None) -> list[Drawable]:
-    """Return every shape of the scene's objects (base frame), in :data:`SCENE_COLOR`."""
+def scene_drawables(scene: Scene | None, *, without: str | None = None) -> list[Drawable]:
+    """Return every shape of the scene's objects (base frame), in :data:`SCENE_COLOR`.
+
+    ``without``: the name of an object not to draw (a grasped scene object, drawn carried).
+    """
     if scene is None:
         return []
     if not isinstance(scene, Scene):
         raise InvalidInput(f"scene: expected a planner.collision.Scene or None, got a {type(scene).__name__}")
-    return [Drawable(-1, shape, SCENE_COLOR, obj.name) for obj in scene for shape in obj.shapes]
+    drawn = [obj for obj in scene if obj.name != without]
+    return [Drawable(-1, shape, SCENE_COLOR, obj.name) for obj in drawn for shape in obj.shapes]
+
+
+def grasp_drawables(grasp, joint: int) -> list[Drawable]:
+    """Return the grasped object's shapes (hand frame) on frame ``joint``, in :data:`GRASP_COLOR`.
+
+    ``grasp`` a checked :class:`~planner.problems.tasks.Grasp` (:func:`planner.view.frames.checked_grasp`).
+    """
+    return [Drawable(joint, shape, GRASP_COLOR, grasp.name) for shape in grasp.shapes]

@@ -10,8 +10,9 @@ by the browser's ``DecompressionStream`` and imported from a ``blob:`` URL; then
 
 the header naming each array's byte offset (from the start of the arrays), element count and
 type (``f4`` float32, ``u4`` uint32): mesh vertices [m] and triangles, per-frame joint poses
-(F × n × 12 float32: the rotation's rows and the translation of T_1 … T_n), frame times [s] and
-the hand path [m]. float32 keeps 0.1 µm at 1 m, far below a pixel.
+(F × (n + b) × 12 float32: the rotation's rows and the translation of T_1 … T_n, then of the b
+= ``header["bodies"]`` frames carrying a grasped object), frame times [s] and the hand path
+[m]. float32 keeps 0.1 µm at 1 m, far below a pixel.
 """
 
 from __future__ import annotations

@@ -58,7 +58,7 @@ async function main() {
   const code = await inflate("three-js");
   const THREE = await import(URL.createObjectURL(new Blob([code], { type: "text/javascript" })));
   const { header, arrays } = unpack(await inflate("motion-data"));
-  const n = header.joints, F = header.frames;
+  const n = header.joints, m = n + (header.bodies || 0), F = header.frames;  // m: the arm's frames, then the grasped object's
   const poses = arrays[header.poses], times = arrays[header.times], hand = arrays[header.hand];
 
   const container = $("view");
@@ -71,12 +71,12 @@ async function main() {
 
   const arm = new THREE.Group(), world = new THREE.Group();
   scene.add(arm, world);
-  const frames = [];  // frames[j]: the group of joint frame j (0: the base)
-  for (let j = 0; j <= n; j++) {
+  const frames = [];  // frames[j]: the group of joint frame j (0: the base); j > n: a carried object's
+  for (let j = 0; j <= m; j++) {
     const g = new THREE.Group();
     g.matrixAutoUpdate = false;
     frames.push(g);
-    arm.add(g);
+    (j <= n ? arm : world).add(g);
   }
   const objects = header.items.map((item) => {
     const mesh = new THREE.Mesh(geometryOf(THREE, item, arrays, header.meshes), materialOf(THREE, item.color));
@@ -92,8 +92,8 @@ async function main() {
   let frame = 0, dirty = true;
   function setFrame(f) {
     frame = Math.max(0, Math.min(F - 1, Math.round(f)));
-    for (let j = 1; j <= n; j++) {
-      setRows(frames[j].matrix, poses, (frame * n + j - 1) * 12);
+    for (let j = 1; j <= m; j++) {
+      setRows(frames[j].matrix, poses, (frame * m + j - 1) * 12);
       frames[j].matrixWorldNeedsUpdate = true;
     }
     $("slider").value = String(frame);
@@ -206,22 +206,25 @@ async function main() {
   }
   requestAnimationFrame(loop);
 
-  // for tests and scripts: the current frame, the arm's box on screen, an item's world matrix
+  function screenBox(object) {  // the object's bounding box projected on the page [CSS px]
+    object.updateMatrixWorld(true);
+    const b = new THREE.Box3().setFromObject(object), r = canvas.getBoundingClientRect();
+    let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
+    for (let k = 0; k < 8; k++) {
+      const p = new THREE.Vector3(k & 1 ? b.max.x : b.min.x, k & 2 ? b.max.y : b.min.y, k & 4 ? b.max.z : b.min.z).project(camera);
+      const x = r.left + ((p.x + 1) / 2) * r.width, y = r.top + ((1 - p.y) / 2) * r.height;
+      x0 = Math.min(x0, x); y0 = Math.min(y0, y); x1 = Math.max(x1, x); y1 = Math.max(y1, y);
+    }
+    return { left: x0, top: y0, right: x1, bottom: y1 };
+  }
+
+  // for tests and scripts: the current frame, the arm's and an item's box on screen, an item's world matrix
   window.plannerView = {
     ready: true, frames: F, frame: () => frame, setFrame, render: () => renderer.render(scene, camera),
     items: header.items.map((item) => ({ name: item.name, joint: item.joint, kind: item.kind })),
     itemMatrix: (i) => { objects[i].updateWorldMatrix(true, false); return Array.from(objects[i].matrixWorld.elements); },
-    armBox: () => {
-      arm.updateMatrixWorld(true);
-      const b = new THREE.Box3().setFromObject(arm), r = canvas.getBoundingClientRect();
-      let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
-      for (let k = 0; k < 8; k++) {
-        const p = new THREE.Vector3(k & 1 ? b.max.x : b.min.x, k & 2 ? b.max.y : b.min.y, k & 4 ? b.max.z : b.min.z).project(camera);
-        const x = r.left + ((p.x + 1) / 2) * r.width, y = r.top + ((1 - p.y) / 2) * r.height;
-        x0 = Math.min(x0, x); y0 = Math.min(y0, y); x1 = Math.max(x1, x); y1 = Math.max(y1, y);
-      }
-      return { left: x0, top: y0, right: x1, bottom: y1 };
-    },
+    armBox: () => screenBox(arm),
+    itemBox: (i) => screenBox(objects[i]),
   };
 }
 
