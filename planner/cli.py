@@ -461,25 +461,68 @@ def _export(args, term) -> tuple[int, str]:
     )
 
 
-def _view_scene(path: str):
-    """Return the Scene of ``--scene``: a MoveIt PlanningScene YAML, or a problem file's ``[scene]``.
+def _view_scene(path: str, traj, arm):
+    """Return (Scene or None, Grasp or None) of ``--scene``: a MoveIt YAML, or a problem file.
 
     A ``.toml`` file is a problem file (``problems/README.md``): its ``[scene]`` table, read as
     the problem loader reads it (a ``moveit`` file relative to the problem file), so that the
-    output of ``planner run`` on a task with a scene can be viewed with that scene.
+    output of ``planner run`` on a task with a scene can be viewed with that scene. A problem
+    with ``[pick_place]`` is loaded as ``planner run`` loads it (:func:`planner.problems.load`:
+    its task, its scene), and its grasped object is drawn carried (:func:`_view_grasp`).
     """
     from planner.collision import Scene
 
     if not path.lower().endswith(".toml"):
-        return Scene.from_moveit(path)
+        return Scene.from_moveit(path), None
     from planner.problems.files import _read_toml
 
     data = _read_toml(path)
+    if "pick_place" in data:
+        from planner.problems import load
+
+        problem = load(path)
+        assert problem.task is not None and problem.task.grasp is not None  # [pick_place] read
+        return problem.scene, _view_grasp(path, problem.task, traj, arm)
     if not isinstance(data.get("scene"), dict):
         raise ProblemFileError(
             f"{path}: key 'scene': --scene needs a [scene] table in this problem file", path=path, key="scene"
         )
-    return Scene.from_table(data["scene"], path=path)
+    return Scene.from_table(data["scene"], path=path), None
+
+
+def _view_grasp(path: str, task, traj, arm):
+    """Return the task's Grasp at the trajectory's own times, checked against it (exit 2 if not its).
+
+    The times are those of the task's grasp and release, or, where the trajectory records one
+    time per via point (``info["via"]``, as ``planner run`` writes its rows: the ``planned``
+    row reaches its via points at its own times), its times of those two points, as the
+    runner's via error reads them. :func:`planner.view.frames.checked_grasp` then checks that
+    the hand is at the pick and place poses at those times.
+    """
+    import dataclasses
+
+    from planner.view.frames import checked_grasp
+
+    grasp = task.grasp
+    times = [v.t for v in task.via]
+    recorded = traj.info.get("via")
+    if isinstance(recorded, list) and len(recorded) == len(times):
+        try:
+            t_pick = float(recorded[times.index(grasp.t_pick)]["t"])
+            t_place = float(recorded[times.index(grasp.t_place)]["t"])
+        except (KeyError, TypeError, ValueError):
+            raise InvalidInput(
+                f"{path}: the trajectory's info['via'] records no time of each via point"
+            ) from None
+        grasp = dataclasses.replace(grasp, t_pick=t_pick, t_place=t_place)
+    try:
+        return checked_grasp(grasp, traj, arm)
+    except InvalidInput as exc:
+        raise ProblemFileError(
+            f"{path}: key 'pick_place': not this trajectory's pick-and-place: {exc}",
+            path=path,
+            key="pick_place",
+        ) from None
 
 
 def _locked_value(text: str) -> tuple[str, float]:
@@ -505,9 +548,9 @@ def _view(args, term) -> tuple[int, str]:
         raise InvalidInput(
             f"--scene {args.scene}: not a regular file (a folder, a device, a FIFO or a socket)"
         )
-    scene = None if args.scene is None else _view_scene(args.scene)
+    scene, grasp = (None, None) if args.scene is None else _view_scene(args.scene, traj, arm)
     page = view.write_html(
-        traj, arm, args.html, scene=scene, urdf=args.robot, visual=args.visual, fps=args.fps
+        traj, arm, args.html, scene=scene, grasp=grasp, urdf=args.robot, visual=args.visual, fps=args.fps
     )
     shown = (
         "no certificate" if page.min_clearance is None else f"min clearance {1e3 * page.min_clearance:.2f} mm"
@@ -746,7 +789,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--scene",
         metavar="SCENE",
-        help="a MoveIt PlanningScene YAML, or a problem file (.toml) whose [scene] to draw",
+        help="a MoveIt PlanningScene YAML, or a problem file (.toml) whose [scene] to draw "
+        "(and, with [pick_place], its grasped object carried from the pick to the place)",
     )
     p.add_argument("--html", required=True, metavar="OUT", help="the page to write (.html)")
     p.add_argument(

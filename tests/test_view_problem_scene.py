@@ -16,9 +16,11 @@ import numpy as np
 import pytest
 import tomllib
 from test_view import _decode
+from test_view_grasp import pick_place_motion
 
 import planner as pl
 from planner.cli import main
+from planner.problems import load
 
 ROOT = Path(__file__).parents[1]
 DATA = Path(__file__).parent / "data" / "mbm" / "panda"
@@ -48,12 +50,18 @@ def _drawn(names: list[str], scene: pl.collision.Scene) -> bool:
 
 
 def test_the_shipped_pick_place_scene_is_drawn_from_its_problem_file(tmp_path, capsys, saved):
-    assert main([*saved, "--scene", str(PICK), "--html", str(tmp_path / "v.html")]) == 0
+    """The scene, its grasped can drawn carried (joint n + 1), not standing (tests/test_view_grasp.py)."""
+    arm = pl.robots.from_urdf(DATA / "panda.urdf", tip="panda_hand")
+    pick_place_motion(arm, load(PICK)).save(tmp_path / "task.npz")
+    argv = [saved[0], str(tmp_path / "task.npz"), *saved[2:]]
+    assert main([*argv, "--scene", str(PICK), "--html", str(tmp_path / "v.html")]) == 0
     assert "MB" in capsys.readouterr().out
     with open(PICK, "rb") as f:
         truth = pl.collision.Scene.from_table(tomllib.load(f)["scene"], path=str(PICK))
     assert len(truth.names) == 12 and "Can1" in truth.names
-    assert _drawn(_scene_names(tmp_path / "v.html"), truth)
+    assert _drawn(_scene_names(tmp_path / "v.html"), truth.without("Can1"))
+    header, _ = _decode((tmp_path / "v.html").read_text(encoding="utf-8"))
+    assert [item["name"] for item in header["items"] if item["joint"] == arm.n + 1] == ["Can1"]
 
 
 def test_a_problem_naming_a_moveit_file_draws_that_file(tmp_path, capsys, saved):
