@@ -15,11 +15,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_view_grasp import pick_place_motion
 
 import planner as pl
 from planner import view
+from planner.problems import load
 
 DATA = Path(__file__).parent / "data" / "mbm" / "panda"
+PICK = Path(__file__).parents[1] / "problems" / "panda_pick_place.toml"
 SCENE = DATA / "problems" / "bookshelf_small_panda" / "scene0001.yaml"
 CHROMIUM = (
     os.environ.get("PLANNER_TEST_CHROMIUM")
@@ -221,20 +224,90 @@ def test_a_problem_files_scene_page_from_the_command_draws_offline(browser, pand
     """``planner view --scene problems/panda_pick_place.toml`` (held22c): the table, the can, the arm."""
     from planner.cli import main
 
-    _motion(panda).save(tmp_path / "t.npz")
+    pick_place_motion(panda, load(PICK)).save(tmp_path / "t.npz")
     argv = ["view", str(tmp_path / "t.npz"), "--robot", str(DATA / "panda.urdf"), "--tip", "panda_hand"]
-    problem = Path(__file__).parents[1] / "problems" / "panda_pick_place.toml"
-    assert main([*argv, "--scene", str(problem), "--fps", "20", "--html", str(tmp_path / "pick.html")]) == 0
+    assert main([*argv, "--scene", str(PICK), "--fps", "20", "--html", str(tmp_path / "pick.html")]) == 0
     capsys.readouterr()
     page, requests, errors = _open(browser, (tmp_path / "pick.html").as_uri())
     _wait(page)
     page.wait_for_timeout(300)
-    names = {item["name"] for item in page.evaluate("window.plannerView.items")}
-    assert {"Can1", "table_top", "Object4"} <= names
+    items = page.evaluate("window.plannerView.items")
+    assert {"table_top", "Object4"} <= {item["name"] for item in items if item["joint"] == -1}
+    assert [item["name"] for item in items if item["joint"] == panda.n + 1] == ["Can1"]  # carried
     page.screenshot(path=tmp_path / "pick.png")
     assert _pixels(tmp_path / "pick.png").std() > 10.0
     box = page.evaluate("window.plannerView.armBox()")
     assert 0 <= box["left"] < box["right"] <= 900 and 0 <= box["top"] < box["bottom"] <= 600
+    assert errors == []
+    assert all(url.startswith(("file:", "blob:", "data:")) for url in requests), requests
+    page.close()
+
+
+#: Move the slider to a frame as a user does (its value, then its ``input`` event).
+_SLIDE = """(f) => {
+  const slider = document.getElementById("slider");
+  slider.value = String(f);
+  slider.dispatchEvent(new Event("input"));
+}"""
+
+
+def _blue(pixels: np.ndarray, box: dict) -> int:
+    """Pixels of the grasped object's colour (GRASP_COLOR, a saturated blue) inside a screen box."""
+    top, left = max(0, int(box["top"]) - 2), max(0, int(box["left"]) - 2)
+    region = pixels[top : int(box["bottom"]) + 3, left : int(box["right"]) + 3]
+    r, g, b = region[..., 0], region[..., 1], region[..., 2]
+    return int(np.count_nonzero((b > r + 60) & (b > g + 40)))
+
+
+def test_the_grasped_object_stands_at_the_pick_rides_in_the_hand_and_stays_at_the_place(
+    browser, panda, tmp_path
+):
+    """Held out (issue 22, item 4): the can of ``panda_pick_place`` stayed where it stood.
+
+    Independent truths: the arm's FK of ``traj.at(t)`` at the frame's time for the can's world
+    matrix in the page (three.js's own product of the frames it was given), the problem's pick
+    and place poses, and the screenshots' pixels of the can's blue in its projected box. The
+    scene is left out of this page so that the only blue is the can's.
+    """
+    problem = load(PICK)
+    grasp = problem.task.grasp
+    traj = pick_place_motion(panda, problem)
+    shown = view.write_html(traj, panda, tmp_path / "grasp.html", grasp=grasp, fps=10)
+    assert shown.size <= view.MAX_PAGE_BYTES
+    F = shown.frames
+    times = np.linspace(0.0, traj.duration, F)
+    page, requests, errors = _open(browser, (tmp_path / "grasp.html").as_uri())
+    _wait(page)
+    items = page.evaluate("window.plannerView.items")
+    (can,) = [i for i, item in enumerate(items) if item["joint"] == panda.n + 1]
+    assert items[can]["name"] == "Can1"
+    S = grasp.shapes[0].pose
+    shots, boxes = {}, {}
+    for label, when, pose in (
+        ("before", 2.0, lambda f: grasp.pick),
+        ("between", 6.0, lambda f: panda.fk(traj.at(times[f])[0])),
+        ("after", 9.0, lambda f: grasp.place),
+    ):
+        f = int(np.argmin(np.abs(times - when)))
+        page.evaluate(_SLIDE, f)
+        page.wait_for_timeout(200)
+        assert page.evaluate("window.plannerView.frame()") == f
+        drawn = np.array(page.evaluate(f"window.plannerView.itemMatrix({can})")).reshape(4, 4).T
+        np.testing.assert_allclose(drawn, pose(f) @ S, atol=1e-6)
+        page.screenshot(path=tmp_path / f"{label}.png")
+        shots[label], boxes[label] = (
+            _pixels(tmp_path / f"{label}.png"),
+            page.evaluate(f"window.plannerView.itemBox({can})"),
+        )
+    # the can is seen where it is drawn, and gone from where it was
+    assert _blue(shots["before"], boxes["before"]) > 50
+    assert _blue(shots["between"], boxes["between"]) > 50
+    assert _blue(shots["after"], boxes["after"]) > 50
+    assert _blue(shots["after"], boxes["before"]) < 5  # the pick, after the place: the can left it
+    assert _blue(shots["before"], boxes["after"]) < 5  # the place, before the pick: not there yet
+    changed = np.max(np.abs(shots["after"] - shots["before"]), axis=2) > 24
+    b = boxes["before"]
+    assert changed[int(b["top"]) : int(b["bottom"]) + 1, int(b["left"]) : int(b["right"]) + 1].mean() > 0.2
     assert errors == []
     assert all(url.startswith(("file:", "blob:", "data:")) for url in requests), requests
     page.close()
