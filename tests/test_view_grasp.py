@@ -202,3 +202,53 @@ def test_the_command_draws_the_problems_grasp_at_the_rows_own_times(panda, probl
     assert len(err) == 1, err
     assert f"{PICK}: key 'pick_place'" in err[0] and "t_place = 8 s is beyond" in err[0], err
     assert not (tmp_path / "bare.html").exists()
+
+
+def _rows(T: np.ndarray) -> str:
+    """A pose as TOML rows, every digit kept."""
+    return "[" + ", ".join("[" + ", ".join(f"{x:.17g}" for x in r) + "]" for r in T) + "]"
+
+
+def test_the_command_draws_an_object_table_without_a_scene(panda, problem, tmp_path, capsys):
+    """``[pick_place.object]`` (a shape in the hand frame) and no ``[scene]``: the object alone, carried."""
+    from planner.cli import main
+
+    grasp = problem.task.grasp
+    path = tmp_path / "boxed.toml"
+    path.write_text(
+        f"""[robot]
+kind = "urdf"
+file = "{DATA / "panda.urdf"}"
+tip = "panda_hand"
+[start]
+q = [{", ".join(f"{x:.17g}" for x in problem.q0)}]
+[pick_place]
+durations = [4.0, 4.0, 2.0]
+approach = 0.10
+[pick_place.pick]
+pose = {_rows(grasp.pick)}
+[pick_place.place]
+pose = {_rows(grasp.place)}
+[pick_place.object]
+kind = "box"
+size = [0.04, 0.05, 0.06]
+position = [0.0, 0.0, 0.1]
+[optimizer]
+knots = 20
+"""
+    )
+    pick_place_motion(panda, problem).save(tmp_path / "task.npz")
+    argv = _cli(tmp_path / "task.npz", tmp_path / "boxed.html")
+    argv[argv.index(str(PICK))] = str(path)
+    assert main(argv) == 0, capsys.readouterr().err
+    capsys.readouterr()
+    page = (tmp_path / "boxed.html").read_text(encoding="utf-8")
+    header, _ = _decode(page)
+    assert [item["joint"] for item in header["items"] if not 0 <= item["joint"] <= panda.n] == [panda.n + 1]
+    (box,) = [item for item in header["items"] if item["joint"] == panda.n + 1]
+    assert box["name"] == "grasped" and box["kind"] == "box" and box["dims"] == [0.04, 0.05, 0.06]
+    _, H = _carried(page, panda.n)
+    offset = np.eye(4)
+    offset[2, 3] = 0.1
+    np.testing.assert_allclose(H[0] @ np.reshape(box["pose"], (4, 4)), grasp.pick @ offset, atol=1e-6)
+    np.testing.assert_allclose(H[-1] @ np.reshape(box["pose"], (4, 4)), grasp.place @ offset, atol=1e-6)
