@@ -207,7 +207,7 @@ async function main() {
   requestAnimationFrame(loop);
 
   function screenBox(object) {  // the object's bounding box projected on the page [CSS px]
-    object.updateMatrixWorld(true);
+    object.updateWorldMatrix(true, true);  // its parents' frames too, as set by the last setFrame
     const b = new THREE.Box3().setFromObject(object), r = canvas.getBoundingClientRect();
     let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
     for (let k = 0; k < 8; k++) {
