@@ -1,10 +1,11 @@
-"""The 3-D view in a real browser: it draws, the slider moves the arm, it fetches nothing.
+"""The 3-D view in a real browser: it draws, the slider moves the arm and a grasped object, offline.
 
 Headless chromium driven by playwright: the one ``PLANNER_TEST_CHROMIUM`` names (``.ci/run``
 installs Debian's with apt-get, or else playwright's own, and names it), else Debian's on the
 PATH. Where there is no browser or no playwright the tests skip with the reason. Independent
 truths: the screenshots' pixels (a blank or unchanged picture fails), the arm's own FK for the
-world matrix the page gives the hand, the browser's record of every request it made.
+world matrix the page gives the hand and the grasped object, the browser's record of every
+request it made.
 """
 
 from __future__ import annotations
