@@ -147,7 +147,7 @@ def test_duration_is_near_the_fine_grid_optimum():
     fine = algo.TOPPRA(limits, path, gridpoints=np.linspace(0.0, 1.0, 2401))
     T_fine = fine.compute_trajectory(0.0, 0.0).duration
     assert T_fine * 0.995 <= timed.duration <= T_fine * 1.02
-    assert timed.info["time_dilation"] >= 1.0 and timed.info["solves"] == 2
+    assert timed.info["time_dilation"] >= 1.0 and timed.info["solves"] >= 2
 
 
 def _within_limits(timed, v_max, a_max):

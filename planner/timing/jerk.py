@@ -13,7 +13,9 @@ is new. V, A, J below are a joint's velocity, acceleration and jerk limits.
    path's own curvature, and the acceleration jumps of a C¹ path at its knots), each
    gridpoint's value spread over the distance ±(w + 2 dt) ṡ the smoothing reaches
    (:func:`_spread`). What the timing overshoots between gridpoints (toppra constrains
-   them only) is removed by ṡ / r, r the predicted overshoot.
+   them only) is lowered locally by retime's re-solves (:func:`planner.timing.retime._repaired`:
+   the cap and the acceleration limits at the gridpoints of the segments that overshoot), and
+   what is left removed by ṡ / r, r the predicted overshoot.
 2. **Smoothing.** The timing s(t) (constant s̈ on each grid segment) is averaged over a
    moving window of width w = 2.04 max(A / J):
 
@@ -59,7 +61,6 @@ is new. V, A, J below are a joint's velocity, acceleration and jerk limits.
 
 from __future__ import annotations
 
-import functools
 import math
 import time
 
@@ -70,8 +71,9 @@ from planner.errors import NotConverged
 from planner.polynomial import KnotStates
 from planner.results import RetimeInfo
 from planner.timing.retime import (
-    _constraints,
+    _BIG,
     _GeometricPath,
+    _limits,
     _piece,
     _position_excess,
     _segment_errors,
@@ -97,7 +99,6 @@ _BAND = 0.3  # velocity margin (1 − β) V = _BAND A² / J below the velocity l
 _MIN_BETA = 0.5  # the smallest velocity factor β
 _ALPHA = 0.99  # TOPP-RA's acceleration limits: 1 % below A (the smoothing's rounding of them)
 _HOLD = 2  # samples after the motion's end (three at the goal: v = a = 0 at the last)
-_BIG = 1e20  # a speed cap standing for none
 _SPLINE_POSITION_TOL = 1e-6  # rad: the spline between samples beyond a position limit it touches
 _AVERAGE = 3  # samples of the moving average of σ
 
@@ -243,63 +244,6 @@ def _polynomial_ratios(knots: KnotStates, dt: float, v_max, a_max, j_max, limits
             )
             excess = max(excess, float(max(np.max(high - limits[1]), np.max(limits[0] - low))))
     return ratio_v, ratio_a, ratio_j, excess
-
-
-@functools.lru_cache(maxsize=1)
-def _constraint_classes():
-    """Return toppra constraint classes: the velocity limits with a speed cap, local acceleration limits.
-
-    Built on first use (toppra imported then).
-    """
-    from toppra.constraint.linear_constraint import LinearConstraint
-
-    class VelocityCap(LinearConstraint):
-        """ṡ² ∈ [0, min(min_j V_j² / q'_j(s_i)², cap_i)] at gridpoint i (toppra's ``xbound``).
-
-        toppra's joint velocity constraint and a speed cap in one bound, so that the
-        solver has one constraint less to intersect.
-        """
-
-        velocity_only = True  # q' is continuous: no left-side copy (retime._solve_once)
-
-        def __init__(self, v_max: np.ndarray, cap: np.ndarray):
-            super().__init__()
-            self.v_max, self.cap, self.dof = v_max, cap, len(v_max)
-
-        def compute_constraint_params(self, path, gridpoints):
-            dq = np.abs(path(gridpoints, 1))
-            with np.errstate(divide="ignore"):
-                x_vel = np.min(np.where(dq > 0.0, (self.v_max / dq) ** 2, np.inf), axis=1)
-            cap = self.cap * path.scale**2  # ṡ² of the cap on u̇² = (L ṡ)² (retime._Chord)
-            xbound = np.column_stack([np.zeros(len(gridpoints)), np.minimum(np.minimum(x_vel, cap), _BIG)])
-            return None, None, None, None, None, None, xbound
-
-    class LocalAcceleration(LinearConstraint):
-        """|q'_j(s_i) u + q''_j(s_i) x| ≤ α_i A_j: the joint acceleration limits scaled per gridpoint.
-
-        As rows (q'/α_i) u + (q''/α_i) x within ±A_j, so that F and g stay the same at
-        every gridpoint; toppra's interpolated discretization, as its own joint
-        acceleration constraint.
-        """
-
-        def __init__(self, a_max: np.ndarray, alpha: np.ndarray):
-            super().__init__()
-            self.a_max, self.alpha, self.dof = a_max, alpha, len(a_max)
-            self.identical = True
-
-        def compute_constraint_params(self, path, gridpoints):
-            from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
-
-            scale = 1.0 / self.alpha[:, None]
-            dq, ddq = path(gridpoints, 1) * scale, path(gridpoints, 2) * scale
-            n = self.dof
-            F = np.vstack([np.eye(n), -np.eye(n)])
-            g = np.concatenate([self.a_max, self.a_max])
-            return canlinear_colloc_to_interpolate(
-                dq, ddq, np.zeros_like(dq), F, g, None, None, gridpoints, identical=True
-            )
-
-    return VelocityCap, LocalAcceleration
 
 
 def _speed_limit_curve(spline, grid: np.ndarray, v_max, a_max, j_max, dt: float) -> np.ndarray:
@@ -476,25 +420,21 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
     window = w + (_AVERAGE - 1) * dt  # the smoothing's whole reach in time
     v_topp = v_max * np.maximum(1.0 - _BAND * a_max**2 / (j_max * v_max), _MIN_BETA)
     a_topp = a_max * _ALPHA
-    cap_class, acceleration_class = _constraint_classes()
-    constraints = [_constraints(tuple(v_topp), tuple(a_topp))[1]]  # acceleration; the velocity's in the cap
-    caps: dict[int, np.ndarray] = {}  # the speed cap of each grid solved, by id (the grids are kept)
 
     def speed_cap(grid):
         x = _speed_limit_curve(spline, grid, v_topp, a_topp, j_max, dt)
-        caps[id(grid)] = _spread(grid, x, _SPREAD * window * np.sqrt(x))
-        return [cap_class(v_topp, caps[id(grid)])]
+        return _spread(grid, x, _SPREAD * window * np.sqrt(x))
 
-    grid, sd, overshoot, solves = _solve(spline, path.grid, constraints, v_topp, a_topp, extra=speed_cap)
-    alpha = np.ones(len(grid))  # the repairs' local acceleration factors (of a_topp)
+    # the grid _solve chose, its timing and the speed cap and local acceleration factors (of
+    # a_topp) it was solved under, which the repairs below lower further
+    grid, sd, overshoot, solves, cap, alpha = _solve(spline, path.grid, v_topp, a_topp, cap=speed_cap)
 
     def solve(cap, alpha):
         """TOPP-RA under ``cap`` and α a_topp on the grid, its overshoot between gridpoints dilated away."""
-        sd = _solve_once(spline, grid, [acceleration_class(a_topp, alpha), cap_class(v_topp, cap)])
-        overshoot, _ = _segment_errors(spline, grid, sd, v_topp, a_topp)
+        sd = _solve_once(spline, grid, _limits(v_topp, a_topp, cap, alpha))
+        overshoot = _segment_errors(spline, grid, sd, v_topp, a_topp).ratios
         return sd / max(1.0, float(np.max(overshoot)) * (1.0 + 1e-4))
 
-    cap = caps[id(grid)]  # the speed cap the timing was solved under (of the grid _solve chose)
     sd = sd / max(1.0, float(np.max(overshoot)) * (1.0 + 1e-4))  # its overshoot between gridpoints
     dilation = 1.0
     for rounds in range(1, _CAP_ROUNDS + _DILATIONS + 2):

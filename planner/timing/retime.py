@@ -17,7 +17,8 @@ Pham 2018) finds the fastest rest-to-rest s(t) with, per joint j,
 imposed at the gridpoints only, so the time-parametrized output overshoots between
 them. :func:`retime` evaluates each solution exactly (constant path acceleration on each
 grid segment, as toppra's ``ParametrizeConstAccel``) and refines the grid where it is off
-(adaptive refinement, at most 6 solves; TOPP-RA's cost is linear in the gridpoints):
+(adaptive refinement, at most 6 solves, and 2 local re-solves; TOPP-RA's cost is linear in the
+gridpoints):
 
 * the first grid is ≥ 120 uniform segments, and every knot interval shorter than one of
   them is cut in 4: a dense path that nearly stops or reverses crowds its chord-length
@@ -30,13 +31,22 @@ grid segment, as toppra's ``ParametrizeConstAccel``) and refines the grid where 
   q''(s) is large and ṡ is bounded by √(a_max / |q''|));
 * the grid is refined (segments with r_i > 1.0025 or c_i > 0.75 cut into pieces, their
   neighbours bisected) and TOPP-RA re-solves while some c_i > 0.75 or max r_i exceeds
-  1.03 on the first grid, 1.005 on a refined one. A sparse smooth path (10 random
-  waypoints) keeps its one solve and a dilation k ≈ 1.02; dense reversals refine locally.
+  1.03 on the first grid, 1.005 on a refined one; dense reversals refine locally;
+* where the chosen grid's timing still overshoots (max r_i > 1.004: the first grid's
+  r_i ≤ 1.03, or segments the refinement cannot cut, closer than 10⁻⁶ of the path), TOPP-RA
+  re-solves on it with the limits lowered at the gridpoints of those segments only, by
+  what each overshoots (:func:`_repaired`, at most 2 re-solves): the time is stretched
+  near them, not along the whole motion. Held out: one segment of 3·10⁻⁷ of a 1001-sample
+  ``min_jerk`` path, where it rests and a joint reverses, overshot its acceleration by
+  4.5 % and the uniform dilation below made all of the 3.2 s motion 2.3 % slower than
+  toppra on a fine grid (now 0.3 %); 10 random waypoints, r ≈ 1.02 on the first grid,
+  one re-solve makes them 1.4 % faster (median).
 
 With ``j_max``, this timing is the first step of the jerk-limited retiming
 (:mod:`planner.timing.jerk`).
 
-The remainder is removed by a uniform time dilation t → k t, k = max r_i·(1 + 10⁻³):
+The remainder is removed by a uniform time dilation t → k t, k = max r_i·(1 + 10⁻³)
+(≈ 1.002 after the local re-solves):
 ṡ → ṡ/k and s̈ → s̈/k² on every segment scale every q̇ by 1/k and every q̈ by 1/k²
 exactly. The returned samples are verified and dilated again if needed, until both limits
 hold to 0.5 %; their positions are verified within the position limits (to 10⁻¹², the
@@ -91,6 +101,11 @@ _POSITION_TOL = 1e-12  # rad: the returned samples' tolerance on the position li
 _MIN_SPACING = 1e-6  # of the path length: the closest consecutive spline knots (_chord_knots)
 _MIN_CHORD = 1e-8  # rad: the least chord length toppra solves in (_Chord)
 _MIN_REFINED = 1e-6  # of the path length: a refinement puts no gridpoint closer to another
+_LOCAL_TOL = 4e-3  # overshoot above which the limits are lowered locally (_repaired)
+_LOCAL_SEGMENT = 1e-3  # and the overshoot of the segments where they are lowered
+_LOCAL_MARGIN = 1e-3  # of the lowered limits, below what the overshoot asks for
+_LOCAL_ROUNDS = 2  # re-solves with locally lowered limits
+_BIG = 1e20  # a bound on ṡ² standing for none
 
 
 def _waypoints(path) -> np.ndarray:
@@ -372,10 +387,24 @@ def _sample(spline, grid: np.ndarray, sd: np.ndarray, dt: float):
     return t, q, qd, qdd
 
 
-def _segment_errors(spline, grid: np.ndarray, sd: np.ndarray, v_max, a_max, points: int = 16):
-    """Return per grid segment i (M − 1,) the overshoot r_i and the coefficient change c_i.
+class _Errors(NamedTuple):
+    """A timing's errors per grid segment (M − 1,) each (:func:`_segment_errors`).
 
-    Both of the constant-path-acceleration timing through (s_i, ṡ_i).
+    ``ratios`` r_i = max(velocity_i, √acceleration_i), ``change`` c_i, ``velocity`` the
+    largest |q̇_j| / v_max,j and ``acceleration`` the largest |q̈_j| / a_max,j on the segment.
+    """
+
+    ratios: np.ndarray
+    change: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+
+def _segment_errors(spline, grid: np.ndarray, sd: np.ndarray, v_max, a_max, points: int = 16) -> _Errors:
+    """Return per grid segment i (M − 1,) the overshoot r_i and the coefficient change c_i (:class:`_Errors`).
+
+    Both of the constant-path-acceleration timing through (s_i, ṡ_i), with the velocity and
+    acceleration ratios that make up r_i.
 
     r_i = max(|q̇_j| / v_max,j, √(|q̈_j| / a_max,j)) at ``points`` equally spaced path
     positions of the segment (ends included) and at every spline knot inside it, from both
@@ -428,11 +457,11 @@ def _segment_errors(spline, grid: np.ndarray, sd: np.ndarray, v_max, a_max, poin
         np.maximum(
             change, d1 * speed_end / v_max[joint] + (d1 * sdd_size + d2 * x_end) / a_max[joint], out=change
         )
-    ratios = np.maximum(
-        np.max(qd[:end].reshape(m, -1), axis=1), np.sqrt(np.max(qdd[:end].reshape(m, -1), axis=1))
-    )
-    np.maximum.at(ratios, k_seg, np.maximum(qd[end:], np.sqrt(qdd[end:])))
-    return ratios, change
+    velocity = np.max(qd[:end].reshape(m, -1), axis=1)
+    acceleration = np.max(qdd[:end].reshape(m, -1), axis=1)
+    np.maximum.at(velocity, k_seg, qd[end:])
+    np.maximum.at(acceleration, k_seg, qdd[end:])
+    return _Errors(np.maximum(velocity, np.sqrt(acceleration)), change, velocity, acceleration)
 
 
 def _initial_grid(knots: np.ndarray, points: int, jumps: np.ndarray) -> np.ndarray:
@@ -512,6 +541,63 @@ def _constraints(v_max: tuple, a_max: tuple):
         velocity,
         constraint.JointAccelerationConstraint(np.column_stack([-np.array(a_max), np.array(a_max)])),
     )
+
+
+@functools.lru_cache(maxsize=1)
+def _constraint_classes():
+    """Return toppra constraint classes: the velocity limits with a speed cap, local acceleration limits.
+
+    Built on first use (toppra imported then).
+    """
+    from toppra.constraint.linear_constraint import LinearConstraint
+
+    class VelocityCap(LinearConstraint):
+        """ṡ² ∈ [0, min(min_j V_j² / q'_j(s_i)², cap_i)] at gridpoint i (toppra's ``xbound``).
+
+        toppra's joint velocity constraint and a speed cap in one bound, so that the
+        solver has one constraint less to intersect.
+        """
+
+        velocity_only = True  # q' is continuous: no left-side copy (_solve_once)
+
+        def __init__(self, v_max: np.ndarray, cap: np.ndarray):
+            super().__init__()
+            self.v_max, self.cap, self.dof = v_max, cap, len(v_max)
+
+        def compute_constraint_params(self, path, gridpoints):
+            dq = np.abs(path(gridpoints, 1))
+            with np.errstate(divide="ignore"):
+                x_vel = np.min(np.where(dq > 0.0, (self.v_max / dq) ** 2, np.inf), axis=1)
+            cap = self.cap * path.scale**2  # ṡ² of the cap on u̇² = (L ṡ)² (_Chord)
+            xbound = np.column_stack([np.zeros(len(gridpoints)), np.minimum(np.minimum(x_vel, cap), _BIG)])
+            return None, None, None, None, None, None, xbound
+
+    class LocalAcceleration(LinearConstraint):
+        """|q'_j(s_i) u + q''_j(s_i) x| ≤ α_i A_j: the joint acceleration limits scaled per gridpoint.
+
+        As rows (q'/α_i) u + (q''/α_i) x within ±A_j, so that F and g stay the same at
+        every gridpoint; toppra's interpolated discretization, as its own joint
+        acceleration constraint.
+        """
+
+        def __init__(self, a_max: np.ndarray, alpha: np.ndarray):
+            super().__init__()
+            self.a_max, self.alpha, self.dof = a_max, alpha, len(a_max)
+            self.identical = True
+
+        def compute_constraint_params(self, path, gridpoints):
+            from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
+
+            scale = 1.0 / self.alpha[:, None]
+            dq, ddq = path(gridpoints, 1) * scale, path(gridpoints, 2) * scale
+            n = self.dof
+            F = np.vstack([np.eye(n), -np.eye(n)])
+            g = np.concatenate([self.a_max, self.a_max])
+            return canlinear_colloc_to_interpolate(
+                dq, ddq, np.zeros_like(dq), F, g, None, None, gridpoints, identical=True
+            )
+
+    return VelocityCap, LocalAcceleration
 
 
 class _GeometricPath(NamedTuple):
@@ -634,39 +720,118 @@ def _solve_once(spline, grid: np.ndarray, constraints: list) -> np.ndarray:
     return sd
 
 
-def _solve(
-    spline, grid: np.ndarray, constraints: list, v_max, a_max, *, extra=None, refinements=_REFINE_ROUNDS
-):
-    """Solve TOPP-RA on ``grid``, refined where the solution is off (module docstring).
+class _Solved(NamedTuple):
+    """A TOPP-RA timing on a grid (:func:`_solve`).
 
-    ``extra(grid)``, when given, returns further toppra constraints for a grid (re-built
-    on every refined grid); at most ``refinements`` refined grids. Returns the grid (M,)
+    ``grid`` (M,) and ``sd`` ṡ (M,) [1/s], ``ratios`` the segments' predicted overshoot r_i
+    (M − 1,), ``solves`` the TOPP-RA solves it took, and the local limits it was solved
+    under: ``cap`` the bound on ṡ² (M,) [1/s²] (_BIG where none) and ``alpha`` (M,) the
+    factors of the acceleration limits at the gridpoints (1 where none).
+    """
+
+    grid: np.ndarray
+    sd: np.ndarray
+    ratios: np.ndarray
+    solves: int
+    cap: np.ndarray
+    alpha: np.ndarray
+
+
+def _limits(v_max, a_max, cap=None, alpha=None) -> list:
+    """Return toppra's constraints: the joint velocity and acceleration limits, locally lowered.
+
+    ``cap`` (M,) bounds ṡ² at the gridpoints [1/s²] with the velocity limits (VelocityCap);
+    ``alpha`` (M,) scales the acceleration limits per gridpoint (LocalAcceleration). Without
+    them, toppra's own joint velocity and acceleration constraints.
+    """
+    velocity, acceleration = _constraints(tuple(v_max), tuple(a_max))
+    if cap is None and alpha is None:
+        return [velocity, acceleration]
+    cap_class, local_class = _constraint_classes()
+    if alpha is not None:
+        acceleration = local_class(a_max, alpha)
+    return [acceleration, cap_class(v_max, np.full(len(alpha), _BIG) if cap is None else cap)]
+
+
+def _solve(spline, grid: np.ndarray, v_max, a_max, *, cap=None, refinements=_REFINE_ROUNDS) -> _Solved:
+    """Solve TOPP-RA on ``grid``, refined where the solution is off, then repaired locally (module docstring).
+
+    ``cap(grid)``, when given, returns a bound (M,) on ṡ² at a grid's points [1/s²]
+    (re-built on every refined grid); at most ``refinements`` refined grids. Keeps the grid
     whose timing, dilated by its predicted overshoot, is the shortest of those solved (a
     refinement can make it worse: segments of 10⁻¹⁰ of the path make TOPP-RA's s̈ the
     rounding of ṡ² over their length; or toppra finds a refined grid infeasible, then the
-    refinement stops there), its ṡ (M,) [1/s], the segments' predicted overshoot r_i
-    (M − 1,) (:func:`_segment_errors`) and the number of solves. InfeasibleProblem only
-    from the first grid.
+    refinement stops there), and returns that grid's timing after :func:`_repaired`.
+    InfeasibleProblem only from the first grid.
     """
     solves, best_time = 0, np.inf
-    best: tuple[np.ndarray, np.ndarray, np.ndarray] = (grid, np.zeros(0), np.zeros(0))
+    best = None
     while True:
         solves += 1
+        x = None if cap is None else cap(grid)
         try:
-            sd = _solve_once(spline, grid, constraints + ([] if extra is None else extra(grid)))
+            sd = _solve_once(spline, grid, _limits(v_max, a_max, x))
         except InfeasibleProblem:
-            if solves == 1:
+            if best is None:
                 raise
-            return (*best, solves)  # toppra fails on a refined grid: the best grid solved stands
-        ratios, change = _segment_errors(spline, grid, sd, v_max, a_max)
-        dilated = float(np.sum(_segment_steps(grid, sd))) * max(1.0, float(np.max(ratios)))
-        if solves == 1 or dilated < best_time:
-            best, best_time = (grid, sd, ratios), dilated
+            break  # toppra fails on a refined grid: the best grid solved stands
+        errors = _segment_errors(spline, grid, sd, v_max, a_max)
+        dilated = float(np.sum(_segment_steps(grid, sd))) * max(1.0, float(np.max(errors.ratios)))
+        if best is None or dilated < best_time:
+            best, best_time = (grid, sd, errors, x), dilated
         # the first grid's overshoot is dilated away when small, a refined grid's only when tiny
-        refine = np.max(ratios) > (_RESOLVE if solves == 1 else 1.0 + _REFINE_TOL) or np.max(change) > _CHANGE
+        ratio, change = np.max(errors.ratios), np.max(errors.change)
+        refine = ratio > (_RESOLVE if solves == 1 else 1.0 + _REFINE_TOL) or change > _CHANGE
         if not refine or solves > refinements:
-            return (*best, solves)
-        grid = _refine(grid, ratios, change, spline.cspl.x[1:-1])
+            break
+        grid = _refine(grid, errors.ratios, errors.change, spline.cspl.x[1:-1])
+    return _repaired(spline, *best, v_max, a_max, solves=solves, best_time=best_time)
+
+
+def _repaired(spline, grid, sd, errors: _Errors, cap, v_max, a_max, *, solves: int, best_time: float):
+    """Return the timing (:class:`_Solved`), its overshoot beyond 1 + _LOCAL_TOL removed locally.
+
+    TOPP-RA imposes the limits at the gridpoints only, and the refinement stops short of
+    some segments (it puts no gridpoint within _MIN_REFINED of another; the first grid's
+    overshoot up to _RESOLVE is not refined). Dilating the whole motion by the largest
+    overshoot slows all of it for one segment (held out: a segment of 3·10⁻⁷ of the path,
+    where a dense path of 1001 samples rests and one joint reverses, |q''| ~ 10⁷, overshot
+    its acceleration by 4.5 %: the 3.2 s motion was dilated by k = 1.023). Instead, on the
+    same grid, TOPP-RA re-solves with the limits lowered at the gridpoints of the segments
+    that overshoot: at both ends of segment i, with the velocity ratio ρ_v,i = max |q̇_j| /
+    v_max,j > 1 + _LOCAL_TOL, the bound ṡ² ≤ (1 − _LOCAL_MARGIN) ṡ_k² / ρ_v,i², and with
+    the acceleration ratio ρ_a,i > (1 + _LOCAL_TOL)², the factor α_k of the acceleration
+    limits multiplied by (1 − _LOCAL_MARGIN) / ρ_a,i (the smallest over the segments at a
+    gridpoint). TOPP-RA stays optimal under these limits, so only the time near the
+    segments is stretched; up to _LOCAL_ROUNDS re-solves, keeping the shortest timing once
+    dilated by its own overshoot (the caller's uniform dilation removes what is left).
+    """
+    m = len(grid)
+    cap = np.full(m, _BIG) if cap is None else cap
+    alpha = np.ones(m)
+    best = _Solved(grid, sd, errors.ratios, solves, cap, alpha)
+    for _ in range(_LOCAL_ROUNDS):
+        if not np.max(errors.ratios) > 1.0 + _LOCAL_TOL:
+            break
+        over_v = errors.velocity > 1.0 + _LOCAL_SEGMENT
+        over_a = errors.acceleration > (1.0 + _LOCAL_SEGMENT) ** 2
+        f_v, f_a = np.ones(m), np.ones(m)
+        for f, over, ratio in ((f_v, over_v, errors.velocity**2), (f_a, over_a, errors.acceleration)):
+            factor = np.where(over, (1.0 - _LOCAL_MARGIN) / np.maximum(ratio, 1.0), 1.0)
+            np.minimum(f[:-1], factor, out=f[:-1])
+            np.minimum(f[1:], factor, out=f[1:])
+        cap = np.where(f_v < 1.0, np.minimum(cap, f_v * sd**2), cap)
+        alpha = alpha * f_a
+        try:
+            sd = _solve_once(spline, grid, _limits(v_max, a_max, cap, alpha))
+        except InfeasibleProblem:
+            break  # pragma: no cover - lower limits near a timing that met the others
+        solves += 1
+        errors = _segment_errors(spline, grid, sd, v_max, a_max)
+        dilated = float(np.sum(_segment_steps(grid, sd))) * max(1.0, float(np.max(errors.ratios)))
+        if dilated < best_time:
+            best, best_time = _Solved(grid, sd, errors.ratios, solves, cap, alpha), dilated
+    return best._replace(solves=solves)
 
 
 def _segment_steps(grid: np.ndarray, sd: np.ndarray) -> np.ndarray:
@@ -806,9 +971,8 @@ def retime(
 
         return jerk_limited(path_, v_max=v_max, a_max=a_max, j_max=j_max, dt=dt, limits=limits, arm=arm)
     spline = path_.spline
-    constraints = list(_constraints(tuple(v_max), tuple(a_max)))
     start = time.perf_counter()
-    grid, sd, ratios, solves = _solve(spline, path_.grid, constraints, v_max, a_max)
+    grid, sd, ratios, solves, _, _ = _solve(spline, path_.grid, v_max, a_max)
     dilation = max(1.0, float(np.max(ratios)) * 1.001)
     rounds = 0
     while True:
