@@ -8,7 +8,8 @@ backward differences of the 1 kHz samples (the robot at rest before the first) a
 limits, TOPP-RA's acceleration-only timing of the same path for the duration (within 1.10 of
 it where max A / J ≤ 2 ms, the FR3's 10 / 5000 s: at A / J = 8 ms on one joint the measured
 ratio was 1.118, at 41 ms 1.32, each acceleration switch along the path then ramping for
-longer), and each
+longer; test_timing_jerk_bound.py splits such ratios on lines into the exact optimum's and
+retime's own loss), and each
 waypoint's distance to the retimed motion (Newton's projection onto ``at(t)``). Without a
 jerk limit, the duration against toppra's own optimum on a fine grid (:func:`_toppra_fine`).
 """

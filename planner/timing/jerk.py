@@ -57,6 +57,15 @@ is new. V, A, J below are a joint's velocity, acceleration and jerk limits.
    k_d³) removes what is left, up to 30 times. The stream returned is within every limit
    (≤ limit, with the margin of 10⁻⁶ of it in the loop so that another evaluation order of
    the same differences stays within), otherwise NotConverged with the worst ratio.
+
+**Duration.** At most 1.10 × TOPP-RA's acceleration-only optimum at the FR3's A / J = 2 ms
+(about 1.01 on random paths). Longer ramps cost more than the problem requires: on a straight
+rest-to-rest line the exact optimum under these same constraints (a linear program's least
+feasible number of steps, tests/test_timing_jerk_bound.py) is 1.003 × the acceleration-only
+one at 2 ms, 1.01 at 8 ms, 1.07 at 41 ms, and this timing is 1.013, 1.03 and 1.11–1.15 × that
+optimum: the window w = 2.04 max(A / J) everywhere, where the optimum's ramps from and to rest
+take A / J, and the velocity margin 0.3 A² / J of step 1 (for libfranka's band under linear
+ramps), about 2–2.5 A / J + 10 dt on a line.
 """
 
 from __future__ import annotations

@@ -566,7 +566,7 @@ def _constraint_classes():
 
         def compute_constraint_params(self, path, gridpoints):
             dq = np.abs(path(gridpoints, 1))
-            with np.errstate(divide="ignore"):
+            with np.errstate(divide="ignore", over="ignore"):  # (V / q')² → inf where q' ~ 0
                 x_vel = np.min(np.where(dq > 0.0, (self.v_max / dq) ** 2, np.inf), axis=1)
             cap = self.cap * path.scale**2  # ṡ² of the cap on u̇² = (L ṡ)² (_Chord)
             xbound = np.column_stack([np.zeros(len(gridpoints)), np.minimum(np.minimum(x_vel, cap), _BIG)])
@@ -915,7 +915,8 @@ def retime(
         peak_jerk [rad/s³]
         (max over joints of |Δq̈| / dt on the samples), velocity_ratio and
         acceleration_ratio (max |q̇_j| / v_max,j and |q̈_j| / a_max,j, ≤ 1.005), rounds
-        (verifications on the samples), solves (TOPP-RA, one per grid refinement),
+        (verifications on the samples), solves (TOPP-RA, one per grid refinement and per local
+        re-solve),
         time_dilation k (≥ 1, the duration over the last grid optimum's), gridpoints (of
         the last grid), solve_time [s], limited_pieces (path pieces whose slopes were
         limited to keep them within the position limits), position_excess [rad] (the
