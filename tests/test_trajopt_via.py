@@ -18,7 +18,7 @@ import pytest
 from hypothesis import strategies as st
 from scipy.optimize import root
 
-from planner.errors import InfeasibleProblem, InvalidInput, SolverError
+from planner.errors import InfeasibleProblem, InvalidInput, Unreachable
 from planner.trajectory import Trajectory
 from planner.trajopt import Via, min_jerk
 from planner.trajopt.via import MAX_VIAS
@@ -489,12 +489,16 @@ def test_hand_via_with_a_qp_solver_is_refused(arm):
 
 
 def test_an_unreachable_hand_via_is_not_returned(arm):
-    """A hand position beyond the arm's reach: no motion is returned (a SolverError, not a miss)."""
-    with pytest.raises(SolverError) as err:
+    """A hand position beyond the arm's reach: no motion is returned, the via point named (not a miss).
+
+    Its IK proves it out of reach (5 m from the base), before any solve (IPOPT's SolverError
+    before, naming no via point).
+    """
+    with pytest.raises(Unreachable, match=r"via\[0\] \(hand position via point \(t = 1 s\)\)") as err:
         min_jerk(
             arm, Q0, q_goal=QG, duration=T, knots=10, cost="joint", via=[Via.hand([5.0, 0.0, 0.0], t=1.0)]
         )
-    assert err.value.solver == "ipopt"
+    assert err.value.index == 0
 
 
 @hypothesis.given(

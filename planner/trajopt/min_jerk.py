@@ -43,7 +43,7 @@ from planner._checks import (
     check_positive,
     check_samples,
 )
-from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, PlannerError
+from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, PlannerError, Unreachable
 from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
@@ -65,7 +65,7 @@ from planner.trajopt.transcription import (
     resample_guess,
     velocity_midpoints,
 )
-from planner.trajopt.via import VIA_SLACK, Via, checked_vias, locate, search, spread_times, weights
+from planner.trajopt.via import VIA_SLACK, Via, aimed, checked_vias, locate, search, spread_times, weights
 
 __all__ = ["min_jerk", "solve"]
 
@@ -217,6 +217,7 @@ class _Problem:
     solver: str
     joint_weight: float
     via: tuple[Via, ...] = ()
+    asked: tuple[Via, ...] = ()
 
 
 def _problem(
@@ -245,7 +246,8 @@ def _problem(
     else:
         target = as_target(target, "target (a (3,) position [m] or a (4, 4) pose)", bound=MAX_MAGNITUDE)
         kind = "position" if target.shape == (3,) else "pose"
-    via = checked_vias(via, arm, duration)
+    asked = checked_vias(via, arm, duration)
+    via = aimed(asked, arm.lower, arm.upper)
     hand_via = any(v.hand_kind for v in via)
     if solver is None:
         solver = "qp" if cost == "joint" and not hand_via else "ipopt"
@@ -273,6 +275,7 @@ def _problem(
         solver,
         joint_weight,
         via,
+        asked,
     )
 
 
@@ -304,11 +307,22 @@ def _solve_qp(pb: _Problem, lb, ub, hull, s=None):
     """Solve the joint cost as per-joint QPs: (x, λ_x, record, f) with f = h_s Σ‖u_k‖² (normalized).
 
     ``s``: the normalized times of the via points (joint ones: the QP has no hand rows).
+    With the default solver ("qp"), a backend that finds no solution (NotConverged, status
+    "not_found") hands the QPs to the next usable one (:func:`planner.trajopt.qp.qp_solvers`),
+    the last one's error raised. Measured: through via configurations 1e-6 rad from a limit,
+    the motion resting on it there (tests/test_trajopt_via_edge.py), DAQP solved 2 of 12
+    given-time cases without stops and 6 of 12 with, quadprog all 24.
     """
     layout = pb.layout
-    qp_solver = None if pb.solver == "qp" else pb.solver
+    backends = [None, *qp_solvers()[1:]] if pb.solver == "qp" else [pb.solver]
     rows = [] if s is None else _qp_via_rows(pb, s)
-    x, mult, record = solve_joint_qp(layout, lb, ub, hull, solver=qp_solver, via=[r[:5] for r in rows])
+    for i, backend in enumerate(backends):
+        try:
+            x, mult, record = solve_joint_qp(layout, lb, ub, hull, solver=backend, via=[r[:5] for r in rows])
+            break
+        except NotConverged as exc:
+            if exc.status != "not_found" or i == len(backends) - 1:
+                raise
     record["build_time"] = 0.0
     via_multipliers = record.pop("via_multipliers")
     if s is not None:
@@ -323,7 +337,8 @@ def _qp_via_rows(pb: _Problem, s) -> list[tuple]:
     (orders 1 and 2).
     """
     rows, zero = [], np.zeros(pb.arm.n)
-    for i, (v, si) in enumerate(zip(pb.via, s, strict=True)):
+    # the IK configurations of the guesses too, off the limits (via.LIMIT_CLEARANCE)
+    for i, (v, si) in enumerate(zip(aimed(pb.via, pb.arm.lower, pb.arm.upper), s, strict=True)):
         k, tau = locate(float(si), pb.layout.intervals)
         if v.kind == "q":
             rows.append((k, tau, 0, v.value - v.tol, v.value + v.tol, i))
@@ -852,6 +867,15 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
     of a joint limit is replaced by one that keeps the margin where the closed form finds it
     (:func:`_off_the_limits`). Every candidate is the IK's verified answer (pose within
     1e-10); None when an IK fails.
+
+    Raises
+    ------
+    Unreachable, NotConverged
+        The forward pass's IK of an exact hand via point (tolerances 0) fails: no motion
+        passes through it (Unreachable: the IK proves that no in-limit configuration reaches
+        it), or none was found (NotConverged); the message names the via point
+        (:func:`_named`). A via point with a tolerance may be reached within it where its
+        exact value is not: None, and the whole NLP decides.
     """
     from planner.ik import solve_numeric
 
@@ -861,12 +885,19 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
         q = np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
         return q if v.kind != "pose" else _off_the_limits(pb.arm, v.value, q_seed, q)
 
-    try:
-        forward, q_seed = [], pb.q0
-        for v in pb.via:
+    forward, q_seed = [], pb.q0
+    for i, v in enumerate(pb.via):
+        try:
             q_seed = ik(v, q_seed)
-            forward.append(q_seed)
-        backward = list(forward)
+        except (Unreachable, NotConverged) as exc:
+            if v.tol == 0.0 and v.rot_tol == 0.0:
+                raise _named(exc, i, v) from exc
+            return None
+        except PlannerError:
+            return None
+        forward.append(q_seed)
+    backward = list(forward)
+    try:
         for k in range(len(pb.via) - 2, -1, -1):
             backward[k] = ik(pb.via[k], backward[k + 1])
     except PlannerError:
@@ -886,6 +917,14 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
     if min(cost) >= (1.0 - _BRANCH_GAIN) * float(np.sum(np.max(moves, axis=1))):
         return forward
     return paths[int(np.argmin(cost))][1:]
+
+
+def _named(exc: Unreachable | NotConverged, i: int, v: Via) -> Unreachable | NotConverged:
+    """Return ``exc`` (the IK's failure on via point i) again, its message naming the via point."""
+    message = f"via[{i}] ({v.describe()}) cannot be passed: its IK failed: {exc}"
+    if isinstance(exc, Unreachable):
+        return Unreachable(message, index=i)
+    return NotConverged(message, status=exc.status, solver=exc.solver)
 
 
 #: [rad] How far inside its joint limits a via configuration is asked to keep (:func:`_off_the_limits`).
@@ -1030,7 +1069,7 @@ def _via_report(pb: _Problem, sol: Solution, s, solver: str) -> list[dict]:
     times = np.asarray(s, dtype=float) * pb.duration
     q, qd, qdd, _ = sol.sample(times)
     out = []
-    for i, v in enumerate(pb.via):
+    for i, v in enumerate(pb.asked):  # the via points asked for, not those aimed at
         rec: dict[str, Any] = {"kind": v.kind, "t": float(times[i]), "free": v.t is None, "tol": v.tol}
         rec["stop"] = v.stop
         if v.kind == "q":

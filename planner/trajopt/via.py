@@ -74,7 +74,18 @@ from planner._checks import (
 )
 from planner.errors import InvalidInput, NotConverged, SolverError
 
-__all__ = ["MAX_VIAS", "MIN_GAP", "VIA_SLACK", "Via", "checked_vias", "locate", "search", "weights"]
+__all__ = [
+    "LIMIT_CLEARANCE",
+    "MAX_VIAS",
+    "MIN_GAP",
+    "VIA_SLACK",
+    "Via",
+    "aimed",
+    "checked_vias",
+    "locate",
+    "search",
+    "weights",
+]
 
 #: Most via points of one motion (each adds rows, and its kind and tolerance form a new NLP).
 MAX_VIAS = 32
@@ -89,6 +100,15 @@ NEWTON_STEP = 0.1
 #: Smallest normalized gap (t_{v+1} − t_v) / T the free-time search keeps between successive
 #: via points, and between a free via point and the ends.
 MIN_GAP = 1e-3
+
+#: [rad] How far inside the joint limits the solvers aim a configuration via point whose tolerance
+#: is below it (:func:`aimed`): the transcription's limits are moved inward by
+#: ``transcription.LIMIT_MARGIN`` = 1e-9 rad, so a joint on its limit, or within that margin of it,
+#: is out of their reach, and one just at the margin makes the row a combination of the interval's
+#: Bézier-point bounds (degenerate: the joint-cost QP's solver failed and IPOPT stopped with an
+#: error in its step, on via configurations 1e-9 rad from a limit). Half of :data:`VIA_SLACK`, so
+#: the via point is still met within its tolerance and the slack.
+LIMIT_CLEARANCE = VIA_SLACK / 2
 
 _KINDS = ("q", "position", "pose")
 
@@ -228,6 +248,25 @@ def checked_vias(via, arm, duration: float) -> tuple[Via, ...]:
     free_runs = _free_gaps(out, duration)
     if free_runs:
         raise InvalidInput(free_runs)
+    return tuple(out)
+
+
+def aimed(vias: Sequence[Via], lower: np.ndarray, upper: np.ndarray) -> tuple[Via, ...]:
+    """Return the via points the solvers aim at: ``vias`` with configurations kept off the limits.
+
+    A configuration via point of tolerance below :data:`LIMIT_CLEARANCE` has every joint
+    clipped to [lower + LIMIT_CLEARANCE, upper − LIMIT_CLEARANCE] (n,) [rad] (moved by at most
+    that, and its 1e-9 rad beyond a limit that :func:`checked_vias` accepts); the others are
+    returned as they are. A motion through the aimed point within its tolerance passes the asked
+    one within the tolerance + LIMIT_CLEARANCE < tolerance + :data:`VIA_SLACK`.
+    """
+    out = []
+    for v in vias:
+        if v.kind == "q" and v.tol < LIMIT_CLEARANCE:
+            value = np.clip(v.value, lower + LIMIT_CLEARANCE, upper - LIMIT_CLEARANCE)
+            if not np.array_equal(value, v.value):
+                v = Via(v.kind, value, v.t, v.tol, v.rot_tol, v.stop)
+        out.append(v)
     return tuple(out)
 
 
