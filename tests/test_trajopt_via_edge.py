@@ -152,11 +152,18 @@ def test_every_joint_cost_limit_case_at_given_times_is_answered(name, seed, delt
 
 
 @pytest.mark.slow
+def test_the_free_time_search_through_configurations_at_a_limit_names_them_where_it_fails():
+    arm, q0, kwargs, edges = joint_case("iiwa14", 1, 1e-6, stop=False, times="free")
+    assert outcome(arm, q0, kwargs, edges) in ("answer", "error")
+
+
+@pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="free via times through configurations at a limit: the time search does not converge "
-    "(NotConverged after 200 QP solves; the cost is only piecewise smooth in the times where a "
-    "limit binds) and names no via point",
+    reason="free via times through configurations 1e-6 rad from a limit: the time search does not "
+    "converge (NotConverged after 200 QP solves, the gradient's norm jumping between 1e9 and 1e11 "
+    "from one solve to the next: the via rows nearly dependent on the Bézier-point bounds, their "
+    "multipliers and so the envelope gradient unreliable)",
 )
 def test_the_joint_cost_finds_free_times_through_configurations_at_a_limit():
     arm, q0, kwargs, edges = joint_case("iiwa14", 1, 1e-6, stop=False, times="free")

@@ -43,7 +43,14 @@ from planner._checks import (
     check_positive,
     check_samples,
 )
-from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, PlannerError, Unreachable
+from planner.errors import (
+    InfeasibleProblem,
+    InvalidInput,
+    NotConverged,
+    PlannerError,
+    SolverError,
+    Unreachable,
+)
 from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
@@ -542,8 +549,11 @@ def _start_times(pb: _Problem, end, q_end) -> np.ndarray:
     return spread_times(pb.via, np.array(points, dtype=float), pb.duration, floors=floors)
 
 
-def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info: dict):
+def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info: dict, failed=None):
     """Solve through the via points: (x, λ_x, record, f, s) with s the normalized via times.
+
+    ``failed``: a dict where the IK failures of via points with a tolerance are recorded
+    (:func:`_ik_configurations`).
 
     Given times: one solve (the QP, or IPOPT with the re-solves of :func:`_solve_ipopt`).
     Free times: the nested search of :func:`planner.trajopt.via.search` over solves at fixed
@@ -556,7 +566,7 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     previous: dict = {}  # IPOPT: the guess, then each solve of the search warm-starts the next
     model = None  # the joint-cost time Hessian at its optimum: the hand cost's search starts with it
     if pb.solver == "ipopt" and pb.seed is None:
-        configurations = _ik_configurations(pb)
+        configurations = _ik_configurations(pb, failed)
         q_last = q_end if end is None else end
         if end is None and configurations and pb.v_max is not None:
             q_last = _nearer_end(pb, q_end, configurations[-1])
@@ -848,7 +858,7 @@ def _rate_free_times(pb: _Problem, end, hull) -> np.ndarray:
 _BRANCH_GAIN = 0.1
 
 
-def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
+def _ik_configurations(pb: _Problem, failed: dict[int, str] | None = None) -> list[np.ndarray] | None:
     """Return a configuration (n,) per via point: its own, or an IK solution of a hand point.
 
     Two candidates per hand via point: the IK nearest to the previous configuration (q0
@@ -875,7 +885,8 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
         passes through it (Unreachable: the IK proves that no in-limit configuration reaches
         it), or none was found (NotConverged); the message names the via point
         (:func:`_named`). A via point with a tolerance may be reached within it where its
-        exact value is not: None, and the whole NLP decides.
+        exact value is not: None, and the whole NLP decides (the failure recorded in
+        ``failed``, {via index: the IK's message}, for :func:`_edge_hint`).
     """
     from planner.ik import solve_numeric
 
@@ -892,6 +903,8 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
         except (Unreachable, NotConverged) as exc:
             if v.tol == 0.0 and v.rot_tol == 0.0:
                 raise _named(exc, i, v) from exc
+            if failed is not None:
+                failed[i] = str(exc)
             return None
         except PlannerError:
             return None
@@ -925,6 +938,35 @@ def _named(exc: Unreachable | NotConverged, i: int, v: Via) -> Unreachable | Not
     if isinstance(exc, Unreachable):
         return Unreachable(message, index=i)
     return NotConverged(message, status=exc.status, solver=exc.solver)
+
+
+#: [rad] How near its limit a joint of a configuration via point is named by :func:`_edge_hint`.
+_EDGE = 1e-3
+
+
+def _edge_hint(pb: _Problem, failed: dict[int, str]) -> str:
+    """Return a clause naming the via points at the edge of the arm's range, or ''.
+
+    Added to a solver's error through via points: the configurations with joints within
+    :data:`_EDGE` of a limit (passed there only at rest in that joint: the rows are nearly
+    dependent on the limits', and the free-time search's gradient from their multipliers
+    unreliable), and the via points of tolerance whose exact value no IK reached (``failed``).
+    """
+    parts = []
+    for i, v in enumerate(pb.asked):
+        if v.kind == "q":
+            gap = np.minimum(v.value - pb.arm.lower, pb.arm.upper - v.value)
+            close = np.flatnonzero(gap <= _EDGE)
+            if close.size:
+                parts.append(
+                    f"via[{i}] ({v.describe()}) holds joint(s) {close.tolist()} within "
+                    f"{max(float(gap[close].max()), 0.0):.3g} rad of their limits"
+                )
+        if i in failed:
+            parts.append(f"via[{i}] ({v.describe()}): no in-limit IK reaches its exact value ({failed[i]})")
+    if not parts:
+        return ""
+    return "the via points at the edge of the arm's range, a likely cause: " + "; ".join(parts)
 
 
 #: [rad] How far inside its joint limits a via configuration is asked to keep (:func:`_off_the_limits`).
@@ -1168,7 +1210,15 @@ def solve(
     info["velocity_midpoints"] = vel is not None
     s = None
     if pb.via:
-        x, mult, record, f_opt, s = _solve_through(pb, kind, end, q_end, (lb, ub), hull, vel, info)
+        failed: dict[int, str] = {}
+        try:
+            out = _solve_through(pb, kind, end, q_end, (lb, ub), hull, vel, info, failed)
+        except SolverError as exc:
+            hint = _edge_hint(pb, failed)
+            if not hint:
+                raise
+            raise type(exc)(f"{exc}; {hint}", status=exc.status, solver=exc.solver) from exc
+        x, mult, record, f_opt, s = out
     elif pb.solver != "ipopt":
         x, mult, record, f_opt = _solve_qp(pb, lb, ub, hull)
     else:
