@@ -168,3 +168,17 @@ def test_the_free_time_search_through_configurations_at_a_limit_names_them_where
 def test_the_joint_cost_finds_free_times_through_configurations_at_a_limit():
     arm, q0, kwargs, edges = joint_case("iiwa14", 1, 1e-6, stop=False, times="free")
     assert outcome(arm, q0, kwargs, edges) == "answer"
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="planner/trajopt/hand_newton.py: through hand positions 5e-6 … 2e-4 m inside the reach "
+    "Newton's run takes only Gauss–Newton steps (no ρ makes H + ρAᵀA positive definite at the "
+    "stretched arm) and is declined after MAX_GAUSS_NEWTON = 120 of them; IPOPT's whole NLP answers",
+)
+def test_newton_passes_hand_points_next_to_the_reach():
+    arm, q0, kwargs, edges, _ = edge_case("iiwa14", 0, "reach")
+    traj = min_jerk(arm, q0, **kwargs)
+    verified(arm, traj, kwargs)
+    assert traj.info["solver"] == "newton"
