@@ -1353,7 +1353,12 @@ def min_jerk(
         ``acceleration`` (a stop), all on the exact cubic, and ``info["via_solves"]`` the
         solves of the time search (1 when every time is given, and for Newton's run); a via
         missed by more than ``via.VIA_SLACK`` beyond its tolerance raises NotConverged
-        (status "via_missed").
+        (status "via_missed"). The solvers aim a configuration via point of tolerance below
+        ``via.LIMIT_CLEARANCE`` = 5e-7 rad at least that far inside the limits
+        (:func:`planner.trajopt.via.aimed`; ``info["via"]`` reports the errors from the one
+        asked for). A solver's error through via points names those at the edge of the arm's
+        range (joints within 1e-3 rad of a limit; a hand point of tolerance whose exact value
+        no IK reached).
     dt : float, optional
         Return samples every ≈ dt [s] of the exact piecewise cubic (T/round(T/dt)); dt in
         [``MIN_DT``, ``MAX_DT``] and T / dt + 1 ≤ ``MAX_SAMPLES``, checked before the solve.
@@ -1398,7 +1403,9 @@ def min_jerk(
         solver, a seed that is not a Trajectory of n joints; via points of another arm,
         outside the limits or (0, T), out of order, or of the hand with a QP solver.
     Unreachable
-        No in-limit configuration reaches the target (from the IK seed).
+        No in-limit configuration reaches the target (from the IK seed), or an exact hand
+        via point (tolerances 0; without a seed), the message naming it (``via[i]``, the
+        error's ``index``); where the IK finds none without proving it, NotConverged.
     InfeasibleProblem
         The bounds cannot hold (e.g. a duration too short for v_max); ``status`` is the solver's.
     NotConverged
