@@ -43,7 +43,14 @@ from planner._checks import (
     check_positive,
     check_samples,
 )
-from planner.errors import InfeasibleProblem, InvalidInput, NotConverged, PlannerError
+from planner.errors import (
+    InfeasibleProblem,
+    InvalidInput,
+    NotConverged,
+    PlannerError,
+    SolverError,
+    Unreachable,
+)
 from planner.results import OptimumInfo
 from planner.robots.arm import Arm
 from planner.trajectory import Trajectory
@@ -65,7 +72,7 @@ from planner.trajopt.transcription import (
     resample_guess,
     velocity_midpoints,
 )
-from planner.trajopt.via import VIA_SLACK, Via, checked_vias, locate, search, spread_times, weights
+from planner.trajopt.via import VIA_SLACK, Via, aimed, checked_vias, locate, search, spread_times, weights
 
 __all__ = ["min_jerk", "solve"]
 
@@ -217,6 +224,7 @@ class _Problem:
     solver: str
     joint_weight: float
     via: tuple[Via, ...] = ()
+    asked: tuple[Via, ...] = ()
 
 
 def _problem(
@@ -245,7 +253,8 @@ def _problem(
     else:
         target = as_target(target, "target (a (3,) position [m] or a (4, 4) pose)", bound=MAX_MAGNITUDE)
         kind = "position" if target.shape == (3,) else "pose"
-    via = checked_vias(via, arm, duration)
+    asked = checked_vias(via, arm, duration)
+    via = aimed(asked, arm.lower, arm.upper)
     hand_via = any(v.hand_kind for v in via)
     if solver is None:
         solver = "qp" if cost == "joint" and not hand_via else "ipopt"
@@ -273,6 +282,7 @@ def _problem(
         solver,
         joint_weight,
         via,
+        asked,
     )
 
 
@@ -304,11 +314,22 @@ def _solve_qp(pb: _Problem, lb, ub, hull, s=None):
     """Solve the joint cost as per-joint QPs: (x, λ_x, record, f) with f = h_s Σ‖u_k‖² (normalized).
 
     ``s``: the normalized times of the via points (joint ones: the QP has no hand rows).
+    With the default solver ("qp"), a backend that finds no solution (NotConverged, status
+    "not_found") hands the QPs to the next usable one (:func:`planner.trajopt.qp.qp_solvers`),
+    the last one's error raised. Measured: through via configurations 1e-6 rad from a limit,
+    the motion resting on it there (tests/test_trajopt_via_edge.py), DAQP solved 2 of 12
+    given-time cases without stops and 6 of 12 with, quadprog all 24.
     """
     layout = pb.layout
-    qp_solver = None if pb.solver == "qp" else pb.solver
+    backends = [None, *qp_solvers()[1:]] if pb.solver == "qp" else [pb.solver]
     rows = [] if s is None else _qp_via_rows(pb, s)
-    x, mult, record = solve_joint_qp(layout, lb, ub, hull, solver=qp_solver, via=[r[:5] for r in rows])
+    for i, backend in enumerate(backends):
+        try:
+            x, mult, record = solve_joint_qp(layout, lb, ub, hull, solver=backend, via=[r[:5] for r in rows])
+            break
+        except NotConverged as exc:
+            if exc.status != "not_found" or i == len(backends) - 1:
+                raise
     record["build_time"] = 0.0
     via_multipliers = record.pop("via_multipliers")
     if s is not None:
@@ -323,7 +344,8 @@ def _qp_via_rows(pb: _Problem, s) -> list[tuple]:
     (orders 1 and 2).
     """
     rows, zero = [], np.zeros(pb.arm.n)
-    for i, (v, si) in enumerate(zip(pb.via, s, strict=True)):
+    # the IK configurations of the guesses too, off the limits (via.LIMIT_CLEARANCE)
+    for i, (v, si) in enumerate(zip(aimed(pb.via, pb.arm.lower, pb.arm.upper), s, strict=True)):
         k, tau = locate(float(si), pb.layout.intervals)
         if v.kind == "q":
             rows.append((k, tau, 0, v.value - v.tol, v.value + v.tol, i))
@@ -527,8 +549,11 @@ def _start_times(pb: _Problem, end, q_end) -> np.ndarray:
     return spread_times(pb.via, np.array(points, dtype=float), pb.duration, floors=floors)
 
 
-def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info: dict):
+def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info: dict, failed=None):
     """Solve through the via points: (x, λ_x, record, f, s) with s the normalized via times.
+
+    ``failed``: a dict where the IK failures of via points with a tolerance are recorded
+    (:func:`_ik_configurations`).
 
     Given times: one solve (the QP, or IPOPT with the re-solves of :func:`_solve_ipopt`).
     Free times: the nested search of :func:`planner.trajopt.via.search` over solves at fixed
@@ -541,7 +566,7 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
     previous: dict = {}  # IPOPT: the guess, then each solve of the search warm-starts the next
     model = None  # the joint-cost time Hessian at its optimum: the hand cost's search starts with it
     if pb.solver == "ipopt" and pb.seed is None:
-        configurations = _ik_configurations(pb)
+        configurations = _ik_configurations(pb, failed)
         q_last = q_end if end is None else end
         if end is None and configurations and pb.v_max is not None:
             q_last = _nearer_end(pb, q_end, configurations[-1])
@@ -833,7 +858,7 @@ def _rate_free_times(pb: _Problem, end, hull) -> np.ndarray:
 _BRANCH_GAIN = 0.1
 
 
-def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
+def _ik_configurations(pb: _Problem, failed: dict[int, str] | None = None) -> list[np.ndarray] | None:
     """Return a configuration (n,) per via point: its own, or an IK solution of a hand point.
 
     Two candidates per hand via point: the IK nearest to the previous configuration (q0
@@ -852,6 +877,16 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
     of a joint limit is replaced by one that keeps the margin where the closed form finds it
     (:func:`_off_the_limits`). Every candidate is the IK's verified answer (pose within
     1e-10); None when an IK fails.
+
+    Raises
+    ------
+    Unreachable, NotConverged
+        The forward pass's IK of an exact hand via point (tolerances 0) fails: no motion
+        passes through it (Unreachable: the IK proves that no in-limit configuration reaches
+        it), or none was found (NotConverged); the message names the via point
+        (:func:`_named`). A via point with a tolerance may be reached within it where its
+        exact value is not: None, and the whole NLP decides (the failure recorded in
+        ``failed``, {via index: the IK's message}, for :func:`_edge_hint`).
     """
     from planner.ik import solve_numeric
 
@@ -861,12 +896,21 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
         q = np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
         return q if v.kind != "pose" else _off_the_limits(pb.arm, v.value, q_seed, q)
 
-    try:
-        forward, q_seed = [], pb.q0
-        for v in pb.via:
+    forward, q_seed = [], pb.q0
+    for i, v in enumerate(pb.via):
+        try:
             q_seed = ik(v, q_seed)
-            forward.append(q_seed)
-        backward = list(forward)
+        except (Unreachable, NotConverged) as exc:
+            if v.tol == 0.0 and v.rot_tol == 0.0:
+                raise _named(exc, i, v) from exc
+            if failed is not None:
+                failed[i] = str(exc)
+            return None
+        except PlannerError:
+            return None
+        forward.append(q_seed)
+    backward = list(forward)
+    try:
         for k in range(len(pb.via) - 2, -1, -1):
             backward[k] = ik(pb.via[k], backward[k + 1])
     except PlannerError:
@@ -886,6 +930,43 @@ def _ik_configurations(pb: _Problem) -> list[np.ndarray] | None:
     if min(cost) >= (1.0 - _BRANCH_GAIN) * float(np.sum(np.max(moves, axis=1))):
         return forward
     return paths[int(np.argmin(cost))][1:]
+
+
+def _named(exc: Unreachable | NotConverged, i: int, v: Via) -> Unreachable | NotConverged:
+    """Return ``exc`` (the IK's failure on via point i) again, its message naming the via point."""
+    message = f"via[{i}] ({v.describe()}) cannot be passed: its IK failed: {exc}"
+    if isinstance(exc, Unreachable):
+        return Unreachable(message, index=i)
+    return NotConverged(message, status=exc.status, solver=exc.solver)
+
+
+#: [rad] How near its limit a joint of a configuration via point is named by :func:`_edge_hint`.
+_EDGE = 1e-3
+
+
+def _edge_hint(pb: _Problem, failed: dict[int, str]) -> str:
+    """Return a clause naming the via points at the edge of the arm's range, or ''.
+
+    Added to a solver's error through via points: the configurations with joints within
+    :data:`_EDGE` of a limit (passed there only at rest in that joint: the rows are nearly
+    dependent on the limits', and the free-time search's gradient from their multipliers
+    unreliable), and the via points of tolerance whose exact value no IK reached (``failed``).
+    """
+    parts = []
+    for i, v in enumerate(pb.asked):
+        if v.kind == "q":
+            gap = np.minimum(v.value - pb.arm.lower, pb.arm.upper - v.value)
+            close = np.flatnonzero(gap <= _EDGE)
+            if close.size:
+                parts.append(
+                    f"via[{i}] ({v.describe()}) holds joint(s) {close.tolist()} within "
+                    f"{max(float(gap[close].max()), 0.0):.3g} rad of their limits"
+                )
+        if i in failed:
+            parts.append(f"via[{i}] ({v.describe()}): no in-limit IK reaches its exact value ({failed[i]})")
+    if not parts:
+        return ""
+    return "the via points at the edge of the arm's range, a likely cause: " + "; ".join(parts)
 
 
 #: [rad] How far inside its joint limits a via configuration is asked to keep (:func:`_off_the_limits`).
@@ -1030,7 +1111,7 @@ def _via_report(pb: _Problem, sol: Solution, s, solver: str) -> list[dict]:
     times = np.asarray(s, dtype=float) * pb.duration
     q, qd, qdd, _ = sol.sample(times)
     out = []
-    for i, v in enumerate(pb.via):
+    for i, v in enumerate(pb.asked):  # the via points asked for, not those aimed at
         rec: dict[str, Any] = {"kind": v.kind, "t": float(times[i]), "free": v.t is None, "tol": v.tol}
         rec["stop"] = v.stop
         if v.kind == "q":
@@ -1129,7 +1210,15 @@ def solve(
     info["velocity_midpoints"] = vel is not None
     s = None
     if pb.via:
-        x, mult, record, f_opt, s = _solve_through(pb, kind, end, q_end, (lb, ub), hull, vel, info)
+        failed: dict[int, str] = {}
+        try:
+            out = _solve_through(pb, kind, end, q_end, (lb, ub), hull, vel, info, failed)
+        except SolverError as exc:
+            hint = _edge_hint(pb, failed)
+            if not hint:
+                raise
+            raise type(exc)(f"{exc}; {hint}", status=exc.status, solver=exc.solver) from exc
+        x, mult, record, f_opt, s = out
     elif pb.solver != "ipopt":
         x, mult, record, f_opt = _solve_qp(pb, lb, ub, hull)
     else:
@@ -1264,7 +1353,12 @@ def min_jerk(
         ``acceleration`` (a stop), all on the exact cubic, and ``info["via_solves"]`` the
         solves of the time search (1 when every time is given, and for Newton's run); a via
         missed by more than ``via.VIA_SLACK`` beyond its tolerance raises NotConverged
-        (status "via_missed").
+        (status "via_missed"). The solvers aim a configuration via point of tolerance below
+        ``via.LIMIT_CLEARANCE`` = 5e-7 rad at least that far inside the limits
+        (:func:`planner.trajopt.via.aimed`; ``info["via"]`` reports the errors from the one
+        asked for). A solver's error through via points names those at the edge of the arm's
+        range (joints within 1e-3 rad of a limit; a hand point of tolerance whose exact value
+        no IK reached).
     dt : float, optional
         Return samples every ≈ dt [s] of the exact piecewise cubic (T/round(T/dt)); dt in
         [``MIN_DT``, ``MAX_DT``] and T / dt + 1 ≤ ``MAX_SAMPLES``, checked before the solve.
@@ -1309,7 +1403,9 @@ def min_jerk(
         solver, a seed that is not a Trajectory of n joints; via points of another arm,
         outside the limits or (0, T), out of order, or of the hand with a QP solver.
     Unreachable
-        No in-limit configuration reaches the target (from the IK seed).
+        No in-limit configuration reaches the target (from the IK seed), or an exact hand
+        via point (tolerances 0; without a seed), the message naming it (``via[i]``, the
+        error's ``index``); where the IK finds none without proving it, NotConverged.
     InfeasibleProblem
         The bounds cannot hold (e.g. a duration too short for v_max); ``status`` is the solver's.
     NotConverged
