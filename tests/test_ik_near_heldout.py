@@ -13,6 +13,7 @@ import math
 import numpy as np
 from conftest import derandomized
 from hypothesis import given
+from hypothesis import strategies as st
 from test_ik_near_rounded import pose_error, rounded  # noqa: F401 (the fixture)
 from test_ik_near_singular_pairs import both_pairs, multistart
 
@@ -157,3 +158,78 @@ def test_nearest_reduced_solution_flattened_without_the_slide(rounded):  # noqa:
     start = np.array([-0.6925577148936224, 0.8841845262304933, -1.1854902742839954, -0.2944105786476412,
                       0.8744407011905744, -0.8106050837276695, 0.4129154286423713])  # fmt: skip
     assert np.linalg.norm(s - q_ref) <= multistart(arm, ik, T, q, q_ref, start[None])[0] + 1e-9
+
+
+def test_numeric_answer_to_the_pose_competes_apart(rounded):  # noqa: F811
+    """6-decimal iiwa at the aligned corner (θ2 = −1e-10, θ4 = 1e-6, θ6 = 0; held-out 282828, pose 9).
+
+    nearest answered 0.348555, the numeric IK from q_ref (tol 1e-12), descended, 0.347959: inside
+    nearest the numeric IK ran at its default tol 1e-10 and stopped 4.5e-11 short (no finish
+    reached the pose from there); asked for 1e-12 it reached the pose 1e-4 from the local solve,
+    displaced it among the answers flat-descended (0.3498 → 0.34855) and itself stopped at
+    0.34909 (the flat step first, onto the sheet's edge).
+    """
+    arm, ik = rounded(6, 0.0, 0)
+    q = np.array([-1.9970991802984006, -1e-10, 2.5560557668478916, 1e-06, 0.8190083350884532, 0.0,
+                  2.8531815939147678])  # fmt: skip
+    q_ref = np.array([-2.057948847061522, 0.12363897686720243, 2.818878129381061, -0.023977308447824256,
+                      0.6967062574250056, 0.278774871559526, 2.686563579713501])  # fmt: skip
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper) and pose_error(arm, s, T) <= 1e-12
+    assert np.linalg.norm(s - q_ref) <= multistart(arm, ik, T, q, q_ref, np.zeros((0, 7)))[0] + 1e-9
+
+
+def test_stalled_landings_finished_by_the_numeric_ik(rounded):  # noqa: F811
+    """6-decimal iiwa at the aligned corner, θ3 on its limit (held-out 404040, pose 42).
+
+    The pose is near a maximum of the real arm's reach over the family: the reduced solves from
+    the landings stopped 1e-12 … 1e-8 short, only one of 16 reached the pose (4.58 from q_ref),
+    and nearest answered 3.5679; the numeric IK from the benchmark's random start 2 (below),
+    descended, reached 2.9584, and from the stalled landings 2.53 … 2.97.
+    """
+    arm, ik = rounded(6, 0.0, 0)
+    q = np.array([0.04304184947380607, -1e-10, 2.96706, 1e-12, -0.6150373568604217, 1e-06,
+                  -1.3796324961995259])  # fmt: skip
+    q_ref = np.array([2.2947661548498113, 1.0475517824711176, -0.9468556859931625, 1.0296136470889707,
+                      -2.34707716470399, 0.7011504833710882, 0.7594297729429793])  # fmt: skip
+    start = np.array([1.6979906126673567, -0.8222810591691623, -2.2049749046188936, -1.5137908546020662,
+                      -0.006280001315133177, -0.2779956592164039, 0.6978092332569443])  # fmt: skip
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= arm.lower) and np.all(s <= arm.upper) and pose_error(arm, s, T) <= 1e-12
+    assert np.linalg.norm(s - q_ref) <= multistart(arm, ik, T, q, q_ref, start[None])[0] + 1e-9
+
+
+@st.composite
+def corner_poses(draw):
+    """Draw (digits, q fractions, θ2, θ4, θ6, edges, q_ref fractions): the aligned corner, q_ref anywhere."""
+    digits = draw(st.sampled_from([6, 8]))
+    u = np.array(draw(st.lists(st.floats(0.02, 0.98), min_size=7, max_size=7)))
+    small = [draw(st.sampled_from([-1.0, 1.0])) * draw(st.sampled_from([0.0, 1e-12, 1e-10, 1e-8, 1e-6]))
+             for _ in range(3)]  # fmt: skip
+    edge = np.zeros(7, dtype=int)
+    for j in draw(st.lists(st.sampled_from([0, 2, 4, 6]), max_size=2, unique=True)):
+        edge[j] = draw(st.sampled_from([-1, 1]))
+    u_ref = np.array(draw(st.lists(st.floats(0.02, 0.98), min_size=7, max_size=7)))
+    return digits, u, small, edge, u_ref
+
+
+@derandomized(4)
+@given(case=corner_poses())
+def test_nearest_at_the_corner_against_the_multistart(rounded, case):  # noqa: F811
+    """Across the aligned corner (θ2, θ4, θ6 within 0 … 1e-6 of 0): nearest no farther than the multistart.
+
+    The truth of the module docstring with 4 random starts (seeded by the case).
+    """
+    digits, u, small, edge, u_ref = case
+    arm, ik = rounded(digits, 0.0, 0)
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    q = np.where(edge < 0, lo, np.where(edge > 0, hi, lo + u * (hi - lo)))
+    q[1], q[3], q[5] = small
+    q_ref = lo + u_ref * (hi - lo)
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= lo) and np.all(s <= hi) and pose_error(arm, s, T) <= 1e-12
+    best = multistart_best(arm, ik, T, q, q_ref, starts=4, seed=int(1e6 * u[0]))
+    assert np.linalg.norm(s - q_ref) <= best + 1e-9, (q.tolist(), q_ref.tolist())

@@ -650,14 +650,16 @@ class NearIK:
     def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights) -> np.ndarray:
         """Return the numeric IK's answer from q_ref, polished and checked.
 
-        Where Newton's polish stalls on it (a singular root), :meth:`Polisher.finish` from it,
+        The numeric IK to 1e-12 (its default 1e-10 stops ~5e-11 short at the aligned corner,
+        where no finish reaches the pose from there: held-out 282828 pose 9). Where Newton's
+        polish stalls on it (a singular root), :meth:`Polisher.finish` from it,
         then from q_ref; NotConverged (saying why, :meth:`_not_converged`) when none passes the
         check or the numeric IK does not converge. Its Unreachable (a proof) passes on.
         """
         from planner.ik.numeric import solve_numeric
 
         try:
-            q = solve_numeric(self.arm, T, q_ref, closed_form=False)
+            q = solve_numeric(self.arm, T, q_ref, closed_form=False, tol=POSE_TOL)
         except NotConverged as e:
             raise self._not_converged(T, f"the numeric IK did not converge: {e}") from e
         q = self._polisher.descend(T, q, q_ref, weights=weights, tol=0.1 * POSE_TOL)
@@ -1023,7 +1025,8 @@ class NearIK:
         on SRS arms (at aligned axes its local answer was nearer on 4 of 120 held-out poses).
         With θ2 or θ6 near 0 and the elbow bent, the pair families' members nearest q_ref
         compete (:meth:`_pair_members`); the nearest three distinct answers, and the numeric
-        IK's wherever it ranks, are each descended over flat solution sets (:meth:`_flattened`);
+        IK's apart from them (it displaces none of the three), are each descended over flat
+        solution sets (:meth:`_flattened`);
         the nearest is settled and moved across its tolerance band (:meth:`_banded`).
         The answer is the real arm's locally nearest solution from the
         best seed, not proved its global nearest (benchmarks/ik_near.md counts how often the
@@ -1163,14 +1166,17 @@ class NearIK:
             # nearest before need not be the nearest after: 1.998 against 1.992 on a 6-decimal
             # iiwa with the wrist triple aligned), and the numeric IK's answer, wherever it ranks:
             # the one seed that is not the ideal arm's (on the rtb iiwa at the aligned corner its
-            # flat set led from 5.974 to 4.693, the three nearest answers' from 5.09 to 5.09)
+            # flat set led from 5.974 to 4.693, the three nearest answers' from 5.09 to 5.09); it
+            # displaces none of the three: the descents over a sheet stop where they first meet its
+            # edge, so two starts 1e-4 apart can end 1e-3 apart (held-out 282828 pose 9: the local
+            # solve's 0.3498 led to 0.34855, the numeric IK's 0.3498 to 0.34777)
             tops: list[np.ndarray] = []
-            for x in sorted(found, key=lambda x: _dist(x, ref, w)):
+            for x in sorted((x for x in found if x is not numeric), key=lambda x: _dist(x, ref, w)):
                 if all(np.abs(x - t).max() > _FOLD_SAME for t in tops):
                     tops.append(x)
                     if len(tops) >= _FLAT_STARTS:
                         break
-            if numeric is not None and all(np.abs(numeric - t).max() > _FOLD_SAME for t in tops):
+            if numeric is not None:
                 tops.append(numeric)
             flat = [self._flattened(T, x, ref, w) for x in tops]
             best = min(flat + sheets, key=lambda x: _dist(x, ref, w))
@@ -1190,27 +1196,41 @@ class NearIK:
         (σ_min ~ 1e-18 σ_max at the 8-decimal iiwa's corner), the solutions near q more than a
         curve, and the one-dimensional descents stop 1e-6 … 2e-3 rad short. Up to ``rounds``
         rounds of :meth:`Polisher.descend_flat` then :meth:`Polisher.descend`, each kept when it
-        passes the check (:meth:`_passes`) and is nearer, until a round brings q no nearer.
+        passes the check (:meth:`_passes`) and is nearer, until a round brings q no nearer; and
+        the same rounds with :meth:`Polisher.descend` first: the nearer of the two ends.
         :meth:`nearest` gives its nearest answer after :data:`_FLAT_ROUNDS`, where it lies next to
         a bound (:meth:`_near_bound`), up to :data:`_FLAT_MORE` more: at the stretched elbow's
         reach the solutions to 5e-13 are a sliver along which each round creeps toward the arc's
         end (the rtb iiwa, shoulder triple aligned, θ5 on its limit, held-out seed 959595 pose
         77: 1e-6 … 1e-5 rad of distance per round for 8 rounds, the 4th 1.7e-5 short of the end
-        on θ5's bound, where :meth:`_settled` does not move it).
+        on θ5's bound, where :meth:`_settled` does not move it). Both orders: where the solutions
+        to 5e-13 are a sheet at the edge of the reach, each step stops where it first meets the
+        sheet's edge (‖e‖ at the tolerance, no restoration below it), where every later step is
+        refused, so the order decides the end (held-out 282828 pose 9, from the numeric IK's
+        answer 0.34978: 0.34909 with the flat step first, 0.34777 with the descent first;
+        959595 pose 9: the answer 2.7592 with the descent first alone, where the multistart
+        reaches 2.7325 and the flat step first 2.6948).
         """
         if self.structure != "srs":
             return q
         if not aligned_sets(q, self._small) and not self._singularity(T, q) < _SINGULAR:
             return q
-        for _ in range(rounds):
-            start = _dist(q, ref, w)
-            for step in (self._polisher.descend_flat, self._polisher.descend):
-                p = step(T, q, ref, weights=w, tol=_POLISHED_TOL)
-                if _dist(p, ref, w) < _dist(q, ref, w) and self._passes(T, p[None])[0]:
-                    q = p
-            if not _dist(q, ref, w) < start:
-                break
-        return q
+        ends = []
+        for order in (
+            (self._polisher.descend_flat, self._polisher.descend),
+            (self._polisher.descend, self._polisher.descend_flat),
+        ):
+            x = q
+            for _ in range(rounds):
+                start = _dist(x, ref, w)
+                for step in order:
+                    p = step(T, x, ref, weights=w, tol=_POLISHED_TOL)
+                    if _dist(p, ref, w) < _dist(x, ref, w) and self._passes(T, p[None])[0]:
+                        x = p
+                if not _dist(x, ref, w) < start:
+                    break
+            ends.append(x)
+        return min(ends, key=lambda x: _dist(x, ref, w))
 
     def _settled(
         self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w, *, doubtful: bool = False
@@ -1520,7 +1540,8 @@ class NearIK:
         them: those within √d₀ + 2h, each farther than h (in every joint) from those before,
         are solved, at most :data:`_LANDED` (of :data:`_LANDED_TRIED`); a solve that stops
         short within :data:`_STALLED` (at the corner's singular roots) is finished by
-        undamped Gauss–Newton on the whole arm (:meth:`Polisher.finish`).
+        undamped Gauss–Newton on the whole arm (:meth:`Polisher.finish`), and where that stops
+        short too, by the numeric IK from there (:meth:`_numeric_finish`).
         """
         lo, hi = self.lower, self.upper
         landed = []
@@ -1542,9 +1563,30 @@ class NearIK:
             p, err = reduced_solve(search, z, F, lo, hi, tol=0.1 * POSE_TOL)
             if _POLISHED_TOL < err <= _STALLED:  # stopped short (a singular root): undamped Gauss–Newton
                 p, err = self._polisher.finish(T, p)
+            if _POLISHED_TOL < err <= _STALLED:  # still short: the numeric IK from there
+                p, err = self._numeric_finish(search, T, p, err)
             if err <= _POLISHED_TOL:
                 solved.append((_dist(p, ref, w), p, F, d))
         return [c[:3] for c in solved]
+
+    def _numeric_finish(self, search, T: np.ndarray, p: np.ndarray, err: float) -> tuple[np.ndarray, float]:
+        """Return (q, ‖e(q)‖): the numeric IK's answer (tol 1e-12) from p if nearer the pose, else (p, err).
+
+        At the aligned corner, at poses near a maximum of the real arm's reach over the family,
+        the reduced iteration and :meth:`Polisher.finish` stop 1e-12 … 1e-8 short of the pose
+        (their Gauss–Newton steps along the near-null directions overshoot), where the
+        Levenberg–Marquardt of :func:`planner.ik.solve_numeric` reaches ‖e‖ ≤ 5e-13 within
+        ~1e-2 rad (held-out seed 404040 pose 42, 6 decimals: 14 of the 16 nearest landings, the
+        nearest solution found 2.53 from q_ref where nearest had answered 3.57).
+        """
+        from planner.ik.numeric import solve_numeric
+
+        try:
+            q = solve_numeric(self.arm, T, p, closed_form=False, tol=POSE_TOL)
+        except (NotConverged, Unreachable):
+            return p, err
+        e = float(np.linalg.norm(search.error_jacobian(q)[0]))
+        return (q, e) if e < err else (p, err)
 
     def _bound_solutions(self, search, families, ref: np.ndarray, w, rng, *, bar: float) -> list:
         """Return (distance, q, F or None) of the reduced solves with family joints held on bounds.
