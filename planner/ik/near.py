@@ -123,6 +123,7 @@ _SPLIT_SLACK = 1e-6  # rad: a re-split's q_a + q_b this far from the row's (clip
 _BRANCH_SAME = 0.1  # rad: an unchecked branch this near an answer (its pairs by their sums) is that one's
 _PANDA_PAIRS = ((0, 1, 2), (2, 3, 4))  # (a, m, b): the Panda's axes a and b coincide where q_m = 0
 _SPLITS_TRIED = 12  # at most this many splits of an aligned pair finished for nearest (_split_roots)
+_NUMERIC_TOL = 1e-10  # the numeric IK's first tol (its default), before POSE_TOL (_numeric)
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
 _ALIGNED = 1e-2  # m, rad: the largest pose error of an aligned-corner seed tried (_aligned_seeds)
 _PIN = 0.3  # rad: an aligned-corner seed's odd joints this near a limit are also tried on it (_pinned)
@@ -650,28 +651,39 @@ class NearIK:
     def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights) -> np.ndarray:
         """Return the numeric IK's answer from q_ref, polished and checked.
 
-        The numeric IK to 1e-12 (its default 1e-10 stops ~5e-11 short at the aligned corner,
-        where no finish reaches the pose from there: held-out 282828 pose 9). Where Newton's
-        polish stalls on it (a singular root), :meth:`Polisher.finish` from it,
-        then from q_ref; NotConverged (saying why, :meth:`_not_converged`) when none passes the
-        check or the numeric IK does not converge. Its Unreachable (a proof) passes on.
+        The numeric IK at its default tol 1e-10, then, where that answer polishes onto no
+        solution, at 1e-12: at the aligned corner the first stops ~5e-11 short where no finish
+        reaches the pose (held-out 282828 pose 9), while asking every pose for 1e-12 lets it
+        iterate on from points that do polish onto it, along the self-motion, to farther
+        solutions (a 6-decimal iiwa with the shoulder triple aligned: 2.2218 → 2.2990 from
+        q_ref). Where Newton's polish stalls on an answer (a singular root),
+        :meth:`Polisher.finish` from it, and last from q_ref; NotConverged (saying why,
+        :meth:`_not_converged`) when none passes the check or the numeric IK does not
+        converge. Its Unreachable (a proof) passes on.
         """
         from planner.ik.numeric import solve_numeric
 
-        try:
-            q = solve_numeric(self.arm, T, q_ref, closed_form=False, tol=POSE_TOL)
-        except NotConverged as e:
-            raise self._not_converged(T, f"the numeric IK did not converge: {e}") from e
-        q = self._polisher.descend(T, q, q_ref, weights=weights, tol=0.1 * POSE_TOL)
-        fixed = self._polished(T, q[None], hold=False)
-        if len(fixed):
-            return fixed[0]
-        closest = float(self._polisher.pose_error(T, q[None])[0])
-        for start in (q, np.clip(q_ref, self.lower, self.upper)):  # stalled at a singular root
-            p, _ = self._polisher.finish(T, start)
+        closest, failure = math.inf, None
+        for tol in (_NUMERIC_TOL, POSE_TOL):
+            try:
+                q = solve_numeric(self.arm, T, q_ref, closed_form=False, tol=tol)
+            except NotConverged as e:
+                failure = e
+                continue
+            q = self._polisher.descend(T, q, q_ref, weights=weights, tol=0.1 * POSE_TOL)
+            fixed = self._polished(T, q[None], hold=False)
+            if len(fixed):
+                return fixed[0]
+            p, _ = self._polisher.finish(T, q)  # stalled at a singular root
             if self._passes(T, p[None])[0]:
                 return p
-            closest = min(closest, float(self._polisher.pose_error(T, p[None])[0]))
+            closest = min(closest, *self._polisher.pose_error(T, np.array([q, p])))
+        if math.isinf(closest):
+            raise self._not_converged(T, f"the numeric IK did not converge: {failure}") from failure
+        p, _ = self._polisher.finish(T, np.clip(q_ref, self.lower, self.upper))
+        if self._passes(T, p[None])[0]:
+            return p
+        closest = min(closest, float(self._polisher.pose_error(T, p[None])[0]))
         raise self._not_converged(T, f"the closest reached misses it by {closest:.1e} m/rad")
 
     def _not_converged(self, T: np.ndarray, detail: str) -> NotConverged:
