@@ -1588,13 +1588,15 @@ class NearIK:
         the reduced iteration and :meth:`Polisher.finish` stop 1e-12 … 1e-8 short of the pose
         (their Gauss–Newton steps along the near-null directions overshoot), where the
         Levenberg–Marquardt of :func:`planner.ik.solve_numeric` reaches ‖e‖ ≤ 5e-13 within
-        ~1e-2 rad (held-out seed 404040 pose 42, 6 decimals: 14 of the 16 nearest landings, the
-        nearest solution found 2.53 from q_ref where nearest had answered 3.57).
+        ~1e-2 rad (held-out seed 404040 pose 42, 6 decimals: the 16 nearest landings all stopped
+        4e-12 … 7e-8 short, the numeric IK from most of those stops reached the pose, the
+        nearest 2.53 from q_ref, where nearest had answered 3.57). From p only (no
+        restarts: their answers are no finish of p, and where p's fails they cost ~50 starts).
         """
         from planner.ik.numeric import solve_numeric
 
         try:
-            q = solve_numeric(self.arm, T, p, closed_form=False, tol=POSE_TOL)
+            q = solve_numeric(self.arm, T, p, closed_form=False, tol=POSE_TOL, restarts=0)
         except (NotConverged, Unreachable):
             return p, err
         e = float(np.linalg.norm(search.error_jacobian(q)[0]))
