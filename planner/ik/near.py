@@ -652,9 +652,11 @@ class NearIK:
         """Return the numeric IK's answer from q_ref, polished and checked.
 
         The numeric IK at its default tol 1e-10, then, where that answer polishes onto no
-        solution, at 1e-12: at the aligned corner the first stops ~5e-11 short where no finish
-        reaches the pose (held-out 282828 pose 9), while asking every pose for 1e-12 lets it
-        iterate on from points that do polish onto it, along the self-motion, to farther
+        solution, at 1e-12 from q_ref alone (no restarts: the retry is for q_ref's basin, and
+        where it stops short there each restart runs to its patience): at the aligned corner
+        the first stops ~5e-11 short where no finish reaches the pose (held-out 282828 pose 9),
+        while asking every pose for 1e-12 lets it iterate on from points that do polish onto
+        it, along the self-motion, to farther
         solutions (a 6-decimal iiwa with the shoulder triple aligned: 2.2218 → 2.2990 from
         q_ref). Where Newton's polish stalls on an answer (a singular root),
         :meth:`Polisher.finish` from it, and last from q_ref; NotConverged (saying why,
@@ -664,9 +666,9 @@ class NearIK:
         from planner.ik.numeric import solve_numeric
 
         closest, failure = math.inf, None
-        for tol in (_NUMERIC_TOL, POSE_TOL):
+        for tol, restarts in ((_NUMERIC_TOL, 50), (POSE_TOL, 0)):  # (the second from q_ref only)
             try:
-                q = solve_numeric(self.arm, T, q_ref, closed_form=False, tol=tol)
+                q = solve_numeric(self.arm, T, q_ref, closed_form=False, tol=tol, restarts=restarts)
             except NotConverged as e:
                 failure = e
                 continue
