@@ -7,10 +7,12 @@ A module may override the ARMAR fixtures. The URDFs come from the ``example-robo
 import importlib.metadata
 import math
 import os
+import signal
 
 from planner._threads import default_one_blas_thread
 
 default_one_blas_thread()  # before NumPy loads its BLAS: one thread, as the command takes
+
 
 import numpy as np
 import pytest
@@ -82,6 +84,23 @@ position = [0.14, 0.03, -0.03]
 
 #: The Franka Panda's "ready" posture, used as the start of reaches on it.
 PANDA_READY = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _sigint_not_ignored():
+    """Give the test process Python's own SIGINT handler where it starts with SIGINT ignored.
+
+    A test run started as a background job of a non-interactive shell (``cmd &`` in a script,
+    as a CI step may be) inherits SIGINT ignored (POSIX: SigIgn 0x6 here), and Python then
+    installs no handler of its own: in such a run (two workers, 2270 tests) the signal tests'
+    own SIGINTs were lost (``signal.raise_signal`` did nothing: a zip member's close was not
+    interrupted) and a child they started inherited the ignored SIGINT (an IPOPT solve that
+    was to be interrupted ran to the test's 300 s timeout). Each test process (the xdist
+    workers too) runs as an interactive ``python -m pytest`` would.
+    """
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
 
 
 def derandomized(examples: int) -> settings:
