@@ -36,6 +36,7 @@ bound (:func:`planner.trajopt.nlp._evict`).
 from __future__ import annotations
 
 import ctypes
+import functools
 import glob
 import hashlib
 import importlib.machinery
@@ -75,10 +76,12 @@ UNUSED_DAYS = 30.0
 AVX2_FLAGS = "-mavx2 -ffp-contract=off"
 
 
+@functools.cache
 def cpu_runs_avx2() -> bool:
     """Tell whether this CPU and its OS run AVX2 instructions (NumPy's run-time CPU detection).
 
-    False where NumPy does not say (another architecture, or a NumPy without the table).
+    False where NumPy does not say (another architecture, or a NumPy without the table). Asked
+    once per process (every NLP cache key asks it, through the derivatives' flags).
     """
     import importlib
 

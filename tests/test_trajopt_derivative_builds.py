@@ -26,19 +26,21 @@ needs_compiler = pytest.mark.skipif(
 )
 
 
-def test_flags_follow_the_cpu():
-    """AVX2's flags exactly where the CPU runs AVX2, the baseline's otherwise."""
-    expected = f"{nlp._CFLAGS} {AVX2_FLAGS}" if cpu_runs_avx2() else nlp._CFLAGS
-    assert nlp._cflags() == expected
-
-
 @needs_compiler
-def test_cpu_check_agrees_with_the_compiled_probe():
-    """NumPy's run-time detection against the compiler's ``__builtin_cpu_supports("avx2")``."""
+def test_flags_follow_the_cpu():
+    """AVX2's flags exactly where the compiler's ``__builtin_cpu_supports("avx2")`` says the CPU runs it.
+
+    The probe is the collision kernel's (compiled C), independent of NumPy's table that
+    :func:`planner._native.cpu_runs_avx2` reads.
+    """
     generic = distance.builds()["generic"]
     if generic is None:
         pytest.skip("the collision kernel (which carries the probe) is not built here")
-    assert cpu_runs_avx2() == bool(generic.cd_cpu_avx2())
+    avx2 = bool(generic.cd_cpu_avx2())
+    assert cpu_runs_avx2() == avx2
+    flags = nlp._cflags().split()
+    assert flags[: len(nlp._CFLAGS.split())] == nlp._CFLAGS.split()
+    assert all(flag in flags for flag in AVX2_FLAGS.split()) == avx2
 
 
 @needs_compiler
