@@ -20,6 +20,12 @@ the parameters t whose configuration is within the limits and collision-free on 
   straight joint motion). So every configuration within ρ(c) = min_e (ℓ_e(c) − margin) / ‖W_e‖
   of c is free, and a cell is free when ‖c_k − c‖ + r_k ≤ ρ(c) for an evaluated c.
 
+The free intervals lie inside the closed form's limits-only intervals; where those are not proved
+(the solver returns them as :class:`~planner.ik.near.ApproximateIntervals`: a pose next to a
+singular configuration, the Panda's elbow continuum), the proof above holds for the parameters
+the limits-only intervals hold, no further, and :func:`intervals` marks its answer approximate
+too (:attr:`FreeIntervals.approximate` says why).
+
 **What is a tolerance.** Cells are halved until proved or narrower than ``tol`` [rad of t]: each
 end of a returned interval that is not an end of the limits' interval lies within ``tol`` of a
 parameter where the proof failed: the exact model finds a collision there, or its proven lower
@@ -96,14 +102,19 @@ class _Family:
     def __init__(self, ik, T: np.ndarray):
         from planner.ik.armar import ArmarIK
         from planner.ik.panda import PandaIK
+        from planner.ik.panda.solver import _marked as panda_marked
         from planner.ik.srs import SrsIK
 
         self.ik, self.T = ik, T
         arm = ik.arm
+        self.approximate = ""  # why the limits' intervals are not proved ("": they are)
         if isinstance(ik, PandaIK):
             self.kind, self.n_branches, self.symbol = "panda", 8, "q7"
             self.motion = _joint_motion(ik, 6)
-            self.limits = [list(ivs) for ivs in ik._branch_intervals(T)]
+            per, approximate = ik._scan_intervals(T)
+            self.limits = [list(ivs) for ivs in per]
+            if approximate:
+                self.approximate = _why_approximate(panda_marked([]))
         elif isinstance(ik, ArmarIK):
             self.kind, self.n_branches, self.symbol = "armar", 2, "θ1"
             self.motion = _joint_motion(ik, 0)
@@ -116,6 +127,7 @@ class _Family:
             norm = float(np.linalg.norm(w))
             self.motion = SelfMotion.of_arm_angle(arm, w / norm if norm > 0 else np.array([0.0, 0.0, 1.0]))
             self.limits = [list(ivs) for ivs in ik.branch_intervals(T)]
+            self.approximate = _why_approximate(ik._marked(T, []))
         else:
             raise InvalidInput(
                 f"collision=: expected an ArmarIK, PandaIK or SrsIK, got a {type(ik).__name__} "
@@ -138,6 +150,11 @@ class _Family:
             return self.configs(np.asarray(t, dtype=float))[0][:, b]
 
         return evaluate
+
+
+def _why_approximate(ivs) -> str:
+    """Return why a solver's limits intervals ``ivs`` are not proved (their ``source``), or "" if they are."""
+    return str(ivs.source) if getattr(ivs, "approximate", False) else ""
 
 
 def _joint_motion(ik, joint: int) -> SelfMotion:
@@ -285,6 +302,10 @@ class FreeIntervals:
         Clearance evaluations (``pair_lower_bounds`` calls) made.
     symbol : str
         The parameter's name (θ1, q7, ψ).
+    approximate : str
+        Why the limits' intervals, and so these, are not proved (the solver's
+        :class:`~planner.ik.near.ApproximateIntervals` ``source``: a pose next to a singular
+        configuration, an arm known only to a misfit), or "" where they are.
     """
 
     branches: tuple
@@ -295,6 +316,7 @@ class FreeIntervals:
     margin: float
     evaluations: int
     symbol: str = "t"
+    approximate: str = ""
 
     def union(self) -> list[tuple[float, float]]:
         """Return the parameters free on at least one branch: [(lo, hi), ...] sorted."""
@@ -362,6 +384,7 @@ def free_intervals(
         cm.margin,
         clear.evaluations,
         fam.symbol,
+        fam.approximate,
     )
 
 
@@ -570,9 +593,14 @@ def intervals(ik, T, collision, *, branch=None, **options) -> list[tuple[float, 
     """
     index = None if branch is None else _branch_index(ik, branch)
     found = free_intervals(ik, T, collision, **options)
-    if index is None:
-        return found.union()
-    return list(found.branches[index])
+    ivs = found.union() if index is None else list(found.branches[index])
+    if not found.approximate:
+        return ivs
+    from planner.ik.near import ApproximateIntervals
+
+    out = ApproximateIntervals(ivs)
+    out.source = f"free within limits intervals that are not proved: {found.approximate}"
+    return out
 
 
 def solve_all(ik, T, collision, *, per_interval: int = 9, **options) -> np.ndarray:
