@@ -400,9 +400,10 @@ def _interval_free(fam: _Family, b: int, lo: float, hi: float, clear: _Clearance
         return [], ([] if not np.all(np.isfinite(q)) or cm.in_collision(q) else [(lo, hi)])
     cells = tube(evaluate, fam.motion, lo, hi, max_step=step, min_step=tol, max_cells=MAX_CELLS)
     sweep = _Sweep(fam, evaluate, clear, tol=tol, step=step)
+    proved = cells.proved
     for k in range(cells.t.size - 1):
         a, c = float(cells.t[k]), float(cells.t[k + 1])
-        if not cells.proved[k]:
+        if not proved[k]:
             sweep.unproven(a, c)
             continue
         centre = cells.center[k]

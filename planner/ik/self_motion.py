@@ -261,53 +261,49 @@ def tube(
     ``max_cells``.
     """
     m0 = max(1, math.ceil((hi - lo) / max_step)) if hi > lo else 1
-    t = np.linspace(lo, hi, m0 + 1)
-    Q = evaluate(t)
-    S, V = _speeds(motion, Q)
-    cells = [(i, i + 1) for i in range(m0)]  # indices into the point arrays
-    pts_t, pts_q, pts_s, pts_v = list(t), list(Q), list(S), list(V)
-    done: list[tuple[int, int, int, float]] = []  # (a, b, at, radius)
-    while cells:
-        a = np.array([c[0] for c in cells])
-        b = np.array([c[1] for c in cells])
-        T_ = np.array(pts_t)
-        Qa, Qb = np.array(pts_q)[a], np.array(pts_q)[b]
-        Sa, Sb = np.array(pts_s)[a], np.array(pts_s)[b]
-        Va, Vb = np.array(pts_v)[a], np.array(pts_v)[b]
-        ok, at, r = _cell_bounds(T_[a], T_[b], Qa, Qb, Sa, Va, Sb, Vb, motion.lipschitz)
-        split: list[tuple[int, int]] = []
-        for k, (ia, ib) in enumerate(cells):
-            if ok[k]:
-                done.append((ia, ib, int(at[k]), float(r[k])))
-            elif T_[ib] - T_[ia] < 2.0 * min_step or len(done) + len(split) >= max_cells:
-                done.append((ia, ib, 0, math.nan))
-            else:
-                split.append((ia, ib))
-        if not split:
+    pts_t = np.linspace(lo, hi, m0 + 1)
+    pts_q = evaluate(pts_t)
+    pts_s, pts_v = _speeds(motion, pts_q)
+    a, b = np.arange(m0), np.arange(1, m0 + 1)  # the cells to decide: indices into the point arrays
+    done_a, done_b, done_at, done_r = [], [], [], []
+    n_done = 0
+    while a.size:
+        ok, at, r = _cell_bounds(
+            pts_t[a], pts_t[b], pts_q[a], pts_q[b], pts_s[a], pts_v[a], pts_s[b], pts_v[b], motion.lipschitz
+        )
+        # in the cells' order, each one before the k-th is kept or split: the k-th is split while
+        # n_done + k < max_cells
+        narrow = pts_t[b] - pts_t[a] < 2.0 * min_step
+        split = ~ok & ~narrow & (n_done + np.arange(a.size) < max_cells)
+        keep = ~split
+        done_a.append(a[keep])
+        done_b.append(b[keep])
+        done_at.append(np.where(ok[keep], at[keep], 0))
+        done_r.append(np.where(ok[keep], r[keep], math.nan))
+        n_done += int(keep.sum())
+        if not split.any():
             break
-        mid = np.array([0.5 * (pts_t[ia] + pts_t[ib]) for ia, ib in split])
+        sa, sb = a[split], b[split]
+        mid = 0.5 * (pts_t[sa] + pts_t[sb])
         Qm = evaluate(mid)
         Sm, Vm = _speeds(motion, Qm)
-        cells = []
-        for k, (ia, ib) in enumerate(split):
-            im = len(pts_t)
-            pts_t.append(float(mid[k]))
-            pts_q.append(Qm[k])
-            pts_s.append(Sm[k])
-            pts_v.append(Vm[k])
-            cells += [(ia, im), (im, ib)]
-    done.sort(key=lambda c: pts_t[c[0]])
-    T_ = np.array(pts_t)
-    Qp = np.array(pts_q)
-    ends = np.array([T_[c[0]] for c in done] + [T_[done[-1][1]]])
-    q_ends = np.vstack([Qp[[c[0] for c in done]], Qp[done[-1][1]][None]])
-    centers = np.array([Qp[c[1] if c[2] else c[0]] for c in done])
+        im = pts_t.size + np.arange(mid.size)
+        pts_t = np.concatenate([pts_t, mid])
+        pts_q = np.concatenate([pts_q, Qm])
+        pts_s = np.concatenate([pts_s, Sm])
+        pts_v = np.concatenate([pts_v, Vm])
+        a = np.column_stack([sa, im]).ravel()
+        b = np.column_stack([im, sb]).ravel()
+    ca, cb = np.concatenate(done_a), np.concatenate(done_b)
+    cat, cr = np.concatenate(done_at), np.concatenate(done_r)
+    order = np.argsort(pts_t[ca], kind="stable")
+    ca, cb, cat, cr = ca[order], cb[order], cat[order], cr[order]
     return Tube(
-        ends,
-        centers,
-        np.array([c[2] for c in done], dtype=np.int64),
-        np.array([c[3] for c in done]),
-        q_ends,
+        np.append(pts_t[ca], pts_t[cb[-1]]),
+        pts_q[np.where(cat == 1, cb, ca)],
+        cat.astype(np.int64),
+        cr,
+        np.vstack([pts_q[ca], pts_q[cb[-1]][None]]),
     )
 
 
