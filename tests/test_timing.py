@@ -312,3 +312,51 @@ def test_a_tiny_straight_move_is_the_triangle(length):
     assert timed.duration == pytest.approx(2.0 * np.sqrt(length * 0.5 / 2.0), rel=0.01)
     _within_limits(timed, np.ones(3), np.full(3, 2.0))
     np.testing.assert_array_equal(timed.q[-1], W[-1])
+
+
+@pytest.mark.parametrize("limited", [False, True])
+def test_solver_wrapper_made_once_is_toppras_own_parametrization(monkeypatch, limited):
+    """The TOPPRA retime builds (Seidel wrapper made directly) is toppra's own ṡ, bit for bit, unsearched.
+
+    toppra's own ``TOPPRA`` on the same constraints and grid (it chooses "seidel" for linear
+    constraints) is the reference; then ``available_solvers`` (three failing imports per
+    solve) is made to raise, and retime still solves. With position limits touching the path
+    the constraints include the speed cap, the local acceleration limits and the left-side copies.
+    """
+    import importlib
+
+    import toppra.algorithm as algo
+    import toppra.solverwrapper
+
+    module = importlib.import_module("planner.timing.retime")  # (planner.timing.retime: the function)
+
+    W = np.cumsum(np.random.default_rng(11).normal(scale=0.3, size=(8, 7)), axis=0)
+    v, a = np.linspace(1.0, 3.0, 7), np.full(7, 10.0)
+    limits = (W.min(axis=0), W.max(axis=0)) if limited else None
+    path = module._geometric_path(W, limits)
+    m = len(path.grid)
+    constraints = module._limits(v, a, np.full(m, 4.0), np.linspace(0.8, 1.0, m) if limited else None)
+    chord = module._Chord(path.spline)
+    gridpoints = path.grid * chord.scale
+    gridpoints[-1] = chord.scale
+    if limited:
+        assert path.spline.jumps.size  # the left-side copies are in the problem
+        left = module._left_side_class()
+        constraints = constraints + [left(c) for c in constraints if not getattr(c, "velocity_only", False)]
+    ours = module._toppra_class()(constraints, chord, gridpoints).compute_parameterization(0.0, 0.0)[1]
+    theirs = algo.TOPPRA(constraints, chord, gridpoints=gridpoints).compute_parameterization(0.0, 0.0)[1]
+    assert ours is not None and np.array_equal(ours, theirs)
+
+    def no_search(*args, **kwargs):
+        raise AssertionError("toppra searched for solvers")
+
+    monkeypatch.setattr(toppra.solverwrapper, "available_solvers", no_search)
+    timed = retime(
+        W,
+        v_max=v,
+        a_max=a,
+        j_max=5000.0,
+        lower=limits[0] if limited else None,
+        upper=limits[1] if limited else None,
+    )
+    assert timed.info["solves"] >= 1

@@ -1,8 +1,9 @@
 """retime validates its arguments and bounds its output before the work (issue 11)."""
 
+import importlib
+
 import numpy as np
 import pytest
-import toppra.algorithm
 
 import planner as pl
 from planner import _checks
@@ -18,7 +19,7 @@ def test_a_far_path_is_refused_before_toppra(monkeypatch):
     def no_solve(*args, **kwargs):
         raise AssertionError("TOPP-RA ran")
 
-    monkeypatch.setattr(toppra.algorithm, "TOPPRA", no_solve)
+    monkeypatch.setattr(importlib.import_module("planner.timing.retime"), "_solve_once", no_solve)
     with pytest.raises(pl.InvalidInput, match=r"2\.5e\+08 samples, beyond the cap of 200000"):
         retime(np.array([[0.0] * 7, [0.5] * 7]) * 1e6, v_max=2.0, a_max=10.0)
 

@@ -683,6 +683,32 @@ def _left_side_class():
     return LeftSide
 
 
+@functools.lru_cache(maxsize=1)
+def _toppra_class():
+    """Return toppra's ``TOPPRA`` with its solver wrapper, Seidel's, built directly (once per process).
+
+    toppra's ``ReachabilityAlgorithm.__init__`` calls ``toppra.solverwrapper.available_solvers``
+    on every instance, which tries to import ecos, qpoases and cvxpy each time (a failed import
+    is not cached: a search of the whole ``sys.path``, about 0.25 ms each solve idle, 1.3 ms
+    at load 10), and then, for constraints that are all linear, chooses the first one
+    available, always ``"seidel"``: ``seidelWrapper(constraints, path, gridpoints,
+    solve_lp1d=True)``. This subclass makes that same wrapper without the search; the
+    parametrization is toppra's own, bit for bit (tests/test_timing.py).
+    """
+    from toppra.algorithm import TOPPRA
+    from toppra.algorithm.algorithm import ParameterizationAlgorithm
+    from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
+
+    class SeidelTOPPRA(TOPPRA):
+        """toppra's TOPPRA on linear constraints, with the Seidel solver wrapper it would choose."""
+
+        def __init__(self, constraint_list, path, gridpoints):
+            ParameterizationAlgorithm.__init__(self, constraint_list, path, gridpoints=gridpoints)
+            self.solver_wrapper = seidelWrapper(self.constraints, self.path, self.gridpoints, solve_lp1d=True)
+
+    return SeidelTOPPRA
+
+
 def _solve_once(spline, grid: np.ndarray, constraints: list) -> np.ndarray:
     """Return TOPP-RA's rest-to-rest ṡ (M,) on ``grid`` [1/s], ≥ 0.
 
@@ -690,15 +716,13 @@ def _solve_once(spline, grid: np.ndarray, constraints: list) -> np.ndarray:
     InfeasibleProblem when it finds no parametrization or stops the motion on a whole
     segment (ṡ = 0 at both its ends: it would take forever).
     """
-    import toppra.algorithm as algo
-
     chord = _Chord(spline)
     gridpoints = grid * chord.scale
     gridpoints[-1] = chord.scale
     if spline.jumps.size:  # q'' jumps at some knots: the acceleration rows from the left too
         left = _left_side_class()
         constraints = constraints + [left(c) for c in constraints if not getattr(c, "velocity_only", False)]
-    instance = algo.TOPPRA(constraints, chord, gridpoints=gridpoints)
+    instance = _toppra_class()(constraints, chord, gridpoints)
     with silenced():
         _, sd, _ = instance.compute_parameterization(0.0, 0.0)
     if sd is not None:
