@@ -343,9 +343,13 @@ def test_solver_wrapper_made_once_is_toppras_own_parametrization(monkeypatch, li
         assert path.spline.jumps.size  # the left-side copies are in the problem
         left = module._left_side_class()
         constraints = constraints + [left(c) for c in constraints if not getattr(c, "velocity_only", False)]
-    ours = module._toppra_class()(constraints, chord, gridpoints).compute_parameterization(0.0, 0.0)[1]
+    ours = module._toppra_class()(constraints, chord, gridpoints).rest_to_rest()
     theirs = algo.TOPPRA(constraints, chord, gridpoints=gridpoints).compute_parameterization(0.0, 0.0)[1]
     assert ours is not None and np.array_equal(ours, theirs)
+    # where toppra finds no parametrization (ṡ² ≤ −1 at one gridpoint), neither does ours
+    empty = module._limits(v, a, np.where(np.arange(m) == m // 2, -1.0, 4.0))
+    assert algo.TOPPRA(empty, chord, gridpoints=gridpoints).compute_parameterization(0.0, 0.0)[1] is None
+    assert module._toppra_class()(empty, chord, gridpoints).rest_to_rest() is None
 
     def no_search(*args, **kwargs):
         raise AssertionError("toppra searched for solvers")

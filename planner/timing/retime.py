@@ -58,6 +58,7 @@ trapezoids) two solves give 1.410 s; one uniform dilation of a 1000-point soluti
 from __future__ import annotations
 
 import functools
+import math
 import time
 from typing import Literal, NamedTuple
 
@@ -692,11 +693,13 @@ def _toppra_class():
     is not cached: a search of the whole ``sys.path``, about 0.25 ms each solve idle, 1.3 ms
     at load 10), and then, for constraints that are all linear, chooses the first one
     available, always ``"seidel"``: ``seidelWrapper(constraints, path, gridpoints,
-    solve_lp1d=True)``. This subclass makes that same wrapper without the search; the
-    parametrization is toppra's own, bit for bit (tests/test_timing.py).
+    solve_lp1d=True)``. This subclass makes that same wrapper without the search, and its
+    :meth:`rest_to_rest` is ``compute_parameterization(0, 0)``'s ṡ, bit for bit
+    (tests/test_timing.py).
     """
     from toppra.algorithm import TOPPRA
     from toppra.algorithm.algorithm import ParameterizationAlgorithm
+    from toppra.constants import MAX_TRIES, SMALL, TINY
     from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
 
     class SeidelTOPPRA(TOPPRA):
@@ -705,6 +708,61 @@ def _toppra_class():
         def __init__(self, constraint_list, path, gridpoints):
             ParameterizationAlgorithm.__init__(self, constraint_list, path, gridpoints=gridpoints)
             self.solver_wrapper = seidelWrapper(self.constraints, self.path, self.gridpoints, solve_lp1d=True)
+
+        def rest_to_rest(self) -> np.ndarray | None:
+            """Return ṡ (N + 1,) of the time-optimal rest-to-rest parametrization, None where toppra has none.
+
+            toppra's ``compute_parameterization(0, 0)``: the same stage LPs in the same order
+            with the same arguments and the same arithmetic on their results. Backward, the
+            controllable sets K_i = [min, max] of x_i = ṡ_i² (objective ∓x + 10⁻⁹ u) given
+            x_{i+1} ∈ K_{i+1}, K_N = {0}, the lower end clipped at 0; none if a bound is NaN,
+            or if x_0 = 0 is not in K_0 (to 10⁻⁵). Forward, from x_0 = 0, the largest u_i
+            (objective −2Δ_i u) with x_{i+1} = x_i + 2Δ_i u_i ∈ K_{i+1}, made max(x − 10⁻⁸,
+            0.9999 x) and clipped into K_{i+1}; a failed step retries from x_i reduced to
+            max(x_i − 10⁻⁸, 0.999 x_i), at most 10 times in a row, else NaN from there on.
+            Without toppra's per-stage NumPy temporaries, NaN checks of arrays and logging
+            (3.2 → 1.3 ms a solve on 120 segments).
+            """
+            wrapper, N = self.solver_wrapper, self._N
+            solve, nan = wrapper.solve_stagewise_optim, math.nan
+            up = np.zeros(wrapper.get_no_vars())
+            up[0], up[1] = 1e-9, -1.0
+            down = -up
+            K = np.zeros((N + 1, 2))
+            low = high = 0.0
+            for i in range(N - 1, -1, -1):
+                upper = solve(i, None, up, nan, nan, low, high)[1]
+                lower = solve(i, None, down, nan, nan, low, high)[1]
+                if lower < 0:
+                    lower = 0.0
+                if math.isnan(lower) or math.isnan(upper):
+                    return None
+                K[i, 0] = low = lower
+                K[i, 1] = high = upper
+            if SMALL < K[0, 0] or K[0, 1] + SMALL < 0.0:  # x_0 = 0 is not controllable
+                return None
+            deltas = wrapper.get_deltas()
+            xs = np.zeros(N + 1)
+            forward = np.zeros(wrapper.get_no_vars())
+            forward[1] = -1.0
+            tries, i = 0, 0
+            while i < N:
+                forward[0] = -2 * deltas[i]
+                x = xs[i]
+                u = solve(i, None, forward, x, x, K[i + 1, 0], K[i + 1, 1])[0]
+                if math.isnan(u):  # pragma: no cover - toppra's recovery from a slightly infeasible step
+                    if tries < MAX_TRIES:
+                        xs[i] = max(xs[i] - TINY, 0.999 * xs[i])
+                        tries += 1
+                        continue
+                    xs[i + 1 :] = nan
+                    break
+                tries = 0
+                x_next = xs[i] + 2 * deltas[i] * u
+                x_next = max(x_next - TINY, 0.9999 * x_next)
+                xs[i + 1] = min(K[i + 1, 1], max(K[i + 1, 0], x_next))
+                i += 1
+            return np.sqrt(xs)
 
     return SeidelTOPPRA
 
@@ -724,7 +782,7 @@ def _solve_once(spline, grid: np.ndarray, constraints: list) -> np.ndarray:
         constraints = constraints + [left(c) for c in constraints if not getattr(c, "velocity_only", False)]
     instance = _toppra_class()(constraints, chord, gridpoints)
     with silenced():
-        _, sd, _ = instance.compute_parameterization(0.0, 0.0)
+        sd = instance.rest_to_rest()
     if sd is not None:
         sd = sd / chord.scale
     if sd is None or not np.all(np.isfinite(sd)):
