@@ -17,7 +17,9 @@ at 41 ms and 1.16–1.22 at 100 ms (inherent); retime's stream over the exact op
 1.03, 1.11–1.14 and 1.23–1.33 (retime's own loss: its fixed smoothing window 2.04 max A / J,
 where the optimum's ramps at rest take A / J, and the velocity margin 0.3 A² / J below V that
 its linear acceleration ramps need to stay in libfranka's band), about 2–2.5 A / J + 10 dt
-in all (≤ 1.5 % + 3 max A / J + 12 dt, tested).
+in all (≤ 1.5 % + 3 max A / J + 12 dt, tested). retime5, four lines (seeds 5–8): with the
+band kept by TOPP-RA from 8 ms on (its margin 0.05 A² / J), 1.016–1.030 at 8 ms and
+1.063–1.109 at 41 ms; 2 ms unchanged.
 """
 
 from __future__ import annotations
@@ -146,20 +148,25 @@ def _check(d, V, A, J):
     return timed.duration, optimum, _acceleration_only(d, V, A)
 
 
-@pytest.mark.parametrize("ramp", [2e-3, 41e-3])
+@pytest.mark.parametrize("ramp", [2e-3, 8e-3, 41e-3])
 def test_a_line_against_its_exact_jerk_limited_optimum(ramp):
-    """At the FR3's A / J the exact optimum is 1.003 × the acceleration-only one, at 41 ms 1.07.
+    """At the FR3's A / J the exact optimum is 1.003 × the acceleration-only one, at 8 ms 1.01, at 41 ms 1.07.
 
-    So the 1.10 bound is retime's to meet there: within it at 2 ms, beyond it at 41 ms (1.20).
+    So the 1.10 bound is retime's to meet there: within it at 2 ms, beyond it at 41 ms (1.16).
+    Over the exact optimum, retime's line took 1.035 at 8 ms and 1.149 at 41 ms with the
+    velocity margin 0.3 A² / J (12 % of V = 1 rad/s on the whole cruise at 41 ms); with the
+    band kept by TOPP-RA and a margin of 0.05 A² / J, 1.021 and 1.094.
     """
     d = np.random.default_rng(5).normal(scale=0.5, size=7)
     A = np.full(7, 10.0)
     ours, optimum, fastest = _check(d, FR3_V, A, A / ramp)
     if ramp == 2e-3:
         assert optimum <= 1.005 * fastest and ours <= 1.02 * optimum and ours <= 1.10 * fastest
+    elif ramp == 8e-3:
+        assert optimum <= 1.02 * fastest and ours <= 1.025 * optimum
     else:
         assert 1.05 * fastest <= optimum <= 1.10 * fastest  # inherent: 7 %; what exceeds 1.10 is ours
-        assert ours > 1.10 * fastest
+        assert 1.10 * fastest < ours <= 1.11 * optimum
 
 
 @pytest.mark.slow

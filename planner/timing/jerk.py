@@ -16,6 +16,16 @@ is new. V, A, J below are a joint's velocity, acceleration and jerk limits.
    them only) is lowered locally by retime's re-solves (:func:`planner.timing.retime._repaired`:
    the cap and the acceleration limits at the gridpoints of the segments that overshoot), and
    what is left removed by ṡ / r, r the predicted overshoot.
+
+   Where that margin, 0.3 A²/J, exceeds 1 % of V on some joint (A / J ≳ 3 ms: 12 % of
+   V = 1 rad/s at 41 ms, lost on the whole cruise), TOPP-RA keeps the band itself instead,
+   a_j ≤ r (V_j − |v_j|) with r = 0.7 J/A, as a constraint linear in (s̈, ṡ²): its right
+   side is convex in ṡ², so its tangent at the velocity limit lies below it
+   (:func:`planner.timing.retime._constraint_classes`' ``Band``). The acceleration then
+   falls off towards V at the rate the band allows, and the margin is 0.05 A²/J (room for
+   the band's slack where a joint follows its velocity limit along a curved path).
+   The smoothed stream is then within the band in most places; where it is not, the repair
+   lowers the speed cap there (step 4).
 2. **Smoothing.** The timing s(t) (constant s̈ on each grid segment) is averaged over a
    moving window of width w = 2.04 max(A / J):
 
@@ -52,7 +62,8 @@ is new. V, A, J below are a joint's velocity, acceleration and jerk limits.
    :func:`_knot_states`), the trajectory's exact motion between samples, is then checked
    exactly (:func:`_polynomial_ratios`). Where something exceeds (1 − 10⁻⁶) of its limit,
    TOPP-RA re-solves with, around it (:func:`_grid_factors`), a lower speed cap (a velocity
-   or jerk excess) or lower acceleration limits (an acceleration or band excess:
+   or jerk excess; a band excess too where TOPP-RA keeps the band) or lower acceleration
+   limits (an acceleration or band excess:
    :func:`_excess_factors`), up to 4 times; then a uniform dilation t → k_d t (q̇ / k_d, q̈ / k_d², q⃛ /
    k_d³) removes what is left, up to 30 times. The stream returned is within every limit
    (≤ limit, with the margin of 10⁻⁶ of it in the loop so that another evaluation order of
@@ -62,10 +73,11 @@ is new. V, A, J below are a joint's velocity, acceleration and jerk limits.
 (about 1.01 on random paths). Longer ramps cost more than the problem requires: on a straight
 rest-to-rest line the exact optimum under these same constraints (a linear program's least
 feasible number of steps, tests/test_timing_jerk_bound.py) is 1.003 × the acceleration-only
-one at 2 ms, 1.01 at 8 ms, 1.07 at 41 ms, and this timing is 1.013, 1.03 and 1.11–1.15 × that
-optimum: the window w = 2.04 max(A / J) everywhere, where the optimum's ramps from and to rest
-take A / J, and the velocity margin 0.3 A² / J of step 1 (for libfranka's band under linear
-ramps), about 2–2.5 A / J + 10 dt on a line.
+one at 2 ms, 1.01 at 8 ms, 1.07 at 41 ms, and this timing is 1.013, 1.016–1.030 and
+1.06–1.11 × that optimum (with the margin 0.3 A² / J instead of the band in TOPP-RA: 1.03 and
+1.13–1.15): mostly the window w = 2.04 max(A / J) everywhere, where the optimum's ramps from
+and to rest take A / J. On random FR3 walks of 10 waypoints at 41 ms, 1.10 × TOPP-RA's
+duration (median; 1.18 with the margin).
 """
 
 from __future__ import annotations
@@ -105,6 +117,9 @@ _CAP_ROUNDS = 4  # TOPP-RA re-solves with a lowered speed cap
 _DILATIONS = 30  # uniform dilations after them
 _CAP_SHRINK = 0.98  # applied to the factor f of the excess
 _BAND = 0.3  # velocity margin (1 − β) V = _BAND A² / J below the velocity limit for TOPP-RA
+_BAND_FROM = 0.01  # of V: from this margin on (some joint), TOPP-RA keeps to the band instead
+_BAND_MARGIN = 0.05  # the velocity margin (of A² / J) with the band in TOPP-RA
+_BAND_RATE = 0.7  # of J / A: the band's rate r in TOPP-RA, a ≤ r (V − |v|)
 _MIN_BETA = 0.5  # the smallest velocity factor β
 _ALPHA = 0.99  # TOPP-RA's acceleration limits: 1 % below A (the smoothing's rounding of them)
 _HOLD = 2  # samples after the motion's end (three at the goal: v = a = 0 at the last)
@@ -395,7 +410,7 @@ class _Timing:
         return np.clip((inside + after) / w, 0.0, 1.0)
 
 
-def _excess_factors(ratios: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray]:
+def _excess_factors(ratios: tuple[np.ndarray, ...], *, band_speed: bool) -> tuple[np.ndarray, np.ndarray]:
     """Return per sample (N + 1,) the speed and acceleration factors its excess asks for (1 where within).
 
     A sample exceeds where a ratio r_v, r_a, r_j (N + 1,) (the largest over the joints) is
@@ -403,13 +418,20 @@ def _excess_factors(ratios: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndar
     min(1/r_v², r_j^(−2/3)) lowers the speed cap there (ṡ² → f_s ṡ² scales q̇ by about
     √f_s and the curvature's jerk q‴ṡ³ by f_s^(3/2)); the acceleration factor f_a =
     _CAP_SHRINK min(1/r_a, 1/b) lowers TOPP-RA's acceleration limits there (a lower
-    speed would put a new dip into the timing, whose smoothing errs again).
+    speed would put a new dip into the timing, whose smoothing errs again). With
+    ``band_speed`` (TOPP-RA keeps to the band: :func:`jerk_limited`) a band excess lowers
+    the speed cap too, by _CAP_SHRINK / b: at the end of a ramp into the velocity limit the
+    smoothed acceleration falls linearly and the room V − |v| quadratically, which no lower
+    acceleration mends (held out: 30 of 40 random FR3 walks at A / J = 41 ms ended in
+    uniform dilations, none with it).
     """
     rv, ra, rj, band = ratios
     with np.errstate(divide="ignore"):
         speed = _CAP_SHRINK * np.minimum(1.0 / rv**2, rj ** (-2.0 / 3.0))
         accel = _CAP_SHRINK * np.minimum(1.0 / ra, 1.0 / band)
-    speed_over = np.maximum(rv, rj) > 1.0 - _MARGIN
+        if band_speed:
+            speed = np.minimum(speed, _CAP_SHRINK / band)
+    speed_over = (np.maximum(rv, rj) > 1.0 - _MARGIN) | ((band > 1.0) & band_speed)
     accel_over = (ra > 1.0 - _MARGIN) | (band > 1.0)
     return np.where(speed_over, np.minimum(speed, _CAP_SHRINK), 1.0), np.where(
         accel_over, np.minimum(accel, _CAP_SHRINK), 1.0
@@ -427,7 +449,11 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
     start = time.perf_counter()
     w = 2.0 * float(np.max(a_max / j_max)) * _WIDTH
     window = w + (_AVERAGE - 1) * dt  # the smoothing's whole reach in time
-    v_topp = v_max * np.maximum(1.0 - _BAND * a_max**2 / (j_max * v_max), _MIN_BETA)
+    margin = a_max**2 / (j_max * v_max)  # A² / (J V) per joint
+    band_limits = None
+    if _BAND * np.max(margin) > _BAND_FROM:  # long ramps: the band in TOPP-RA, a small margin
+        band_limits = (v_max, _BAND_RATE * j_max / a_max)
+    v_topp = v_max * np.maximum(1.0 - (_BAND if band_limits is None else _BAND_MARGIN) * margin, _MIN_BETA)
     a_topp = a_max * _ALPHA
 
     def speed_cap(grid):
@@ -436,11 +462,13 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
 
     # the grid _solve chose, its timing and the speed cap and local acceleration factors (of
     # a_topp) it was solved under, which the repairs below lower further
-    grid, sd, overshoot, solves, cap, alpha = _solve(spline, path.grid, v_topp, a_topp, cap=speed_cap)
+    grid, sd, overshoot, solves, cap, alpha = _solve(
+        spline, path.grid, v_topp, a_topp, cap=speed_cap, band=band_limits
+    )
 
     def solve(cap, alpha):
         """TOPP-RA under ``cap`` and α a_topp on the grid, its overshoot between gridpoints dilated away."""
-        sd = _solve_once(spline, grid, _limits(v_topp, a_topp, cap, alpha))
+        sd = _solve_once(spline, grid, _limits(v_topp, a_topp, cap, alpha, band_limits))
         overshoot = _segment_errors(spline, grid, sd, v_topp, a_topp).ratios
         return sd / max(1.0, float(np.max(overshoot)) * (1.0 + 1e-4))
 
@@ -448,8 +476,8 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
     dilation = 1.0
     for rounds in range(1, _CAP_ROUNDS + _DILATIONS + 2):
         t, sigma, q = _stream(path, _Timing(grid, sd), w, dilation, dt)
-        ratios, checked = _checked(t, q, v_max, a_max, j_max, limits)
-        speed, accel = _excess_factors(ratios)
+        ratios, checked = _checked(t, q, v_max, a_max, j_max, limits, band_speed=band_limits is not None)
+        speed, accel = _excess_factors(ratios, band_speed=band_limits is not None)
         if checked is not None and np.all(speed == 1.0) and np.all(accel == 1.0):
             knots, spline_excess = checked
             rv, ra, rj, _ = (float(np.max(r)) for r in ratios)
@@ -494,7 +522,7 @@ def jerk_limited(path: _GeometricPath, *, v_max, a_max, j_max, dt: float, limits
     )
 
 
-def _checked(t: np.ndarray, q: np.ndarray, v_max, a_max, j_max, limits):
+def _checked(t: np.ndarray, q: np.ndarray, v_max, a_max, j_max, limits, *, band_speed: bool):
     """Check a stream: return its ratios (N + 1,) ×4 and, when the samples are within, (knots, excess).
 
     The samples first (:func:`_stream_ratios`); when they are within, the clamped spline
@@ -505,7 +533,7 @@ def _checked(t: np.ndarray, q: np.ndarray, v_max, a_max, j_max, limits):
     """
     dt = float(t[1] - t[0])
     ratios = _stream_ratios(q, dt, v_max, a_max, j_max)
-    if any(np.any(f < 1.0) for f in _excess_factors(ratios)):
+    if any(np.any(f < 1.0) for f in _excess_factors(ratios, band_speed=band_speed)):
         return ratios, None
     knots = _knot_states(t, q)
     *steps, excess = _polynomial_ratios(knots, dt, v_max, a_max, j_max, limits)

@@ -598,7 +598,31 @@ def _constraint_classes():
                 dq, ddq, np.zeros_like(dq), F, g, None, None, gridpoints, identical=True
             )
 
-    return VelocityCap, LocalAcceleration
+    class Band(LinearConstraint):
+        """|q'_j| u + (σ_j q''_j + r_j q'_j² / (2 V_j)) x ≤ r_j V_j / 2: libfranka's band, linear in (u, x).
+
+        The band a_j ≤ r_j (V_j − v_j) on a joint moving at v_j = q'_j ṡ ≥ 0 (and its mirror,
+        σ_j = sign q'_j): its right side r_j (V_j − |q'_j| √x) is convex in x = ṡ², so its
+        tangent at the velocity limit x = V_j² / q'_j², r_j (V_j / 2 − q'_j² x / (2 V_j)),
+        lies below it; tight at the limit, half of it at rest. ``rate`` r (n,) [1/s],
+        ``v_max`` V (n,) [rad/s]. Collocated (at each gridpoint's own state): on a coarse
+        grid the interpolated rows, r q'² / (2V) (x + 2Δ u) with a large r, bound u far
+        below the band over the whole acceleration phase.
+        """
+
+        def __init__(self, v_max: np.ndarray, rate: np.ndarray):
+            super().__init__()
+            self.v_max, self.rate, self.dof = v_max, rate, len(v_max)
+            self.identical = True
+
+        def compute_constraint_params(self, path, gridpoints):
+            dq, ddq = path(gridpoints, 1), path(gridpoints, 2)
+            sign = np.sign(dq)
+            curvature = sign * ddq + self.rate * dq**2 / (2.0 * self.v_max)
+            F, g = np.eye(self.dof), self.rate * self.v_max / 2.0
+            return sign * dq, curvature, np.zeros_like(dq), F, g, None, None
+
+    return VelocityCap, LocalAcceleration, Band
 
 
 class _GeometricPath(NamedTuple):
@@ -819,23 +843,27 @@ class _Solved(NamedTuple):
     alpha: np.ndarray
 
 
-def _limits(v_max, a_max, cap=None, alpha=None) -> list:
+def _limits(v_max, a_max, cap=None, alpha=None, band=None) -> list:
     """Return toppra's constraints: the joint velocity and acceleration limits, locally lowered.
 
     ``cap`` (M,) bounds ṡ² at the gridpoints [1/s²] with the velocity limits (VelocityCap);
     ``alpha`` (M,) scales the acceleration limits per gridpoint (LocalAcceleration). Without
-    them, toppra's own joint velocity and acceleration constraints.
+    them, toppra's own joint velocity and acceleration constraints. ``band`` (V (n,), r (n,)),
+    when given, adds libfranka's acceleration band a_j ≤ r_j (V_j − |v_j|), linearized (Band).
     """
     velocity, acceleration = _constraints(tuple(v_max), tuple(a_max))
+    cap_class, local_class, band_class = _constraint_classes()
+    extra = [] if band is None else [band_class(*band)]
     if cap is None and alpha is None:
-        return [velocity, acceleration]
-    cap_class, local_class = _constraint_classes()
+        return [velocity, acceleration, *extra]
     if alpha is not None:
         acceleration = local_class(a_max, alpha)
-    return [acceleration, cap_class(v_max, np.full(len(alpha), _BIG) if cap is None else cap)]
+    return [acceleration, cap_class(v_max, np.full(len(alpha), _BIG) if cap is None else cap), *extra]
 
 
-def _solve(spline, grid: np.ndarray, v_max, a_max, *, cap=None, refinements=_REFINE_ROUNDS) -> _Solved:
+def _solve(
+    spline, grid: np.ndarray, v_max, a_max, *, cap=None, band=None, refinements=_REFINE_ROUNDS
+) -> _Solved:
     """Solve TOPP-RA on ``grid``, refined where the solution is off, then repaired locally (module docstring).
 
     ``cap(grid)``, when given, returns a bound (M,) on ṡ² at a grid's points [1/s²]
@@ -852,7 +880,7 @@ def _solve(spline, grid: np.ndarray, v_max, a_max, *, cap=None, refinements=_REF
         solves += 1
         x = None if cap is None else cap(grid)
         try:
-            sd = _solve_once(spline, grid, _limits(v_max, a_max, x))
+            sd = _solve_once(spline, grid, _limits(v_max, a_max, x, band=band))
         except InfeasibleProblem:
             if best is None:
                 raise
@@ -867,10 +895,12 @@ def _solve(spline, grid: np.ndarray, v_max, a_max, *, cap=None, refinements=_REF
         if not refine or solves > refinements:
             break
         grid = _refine(grid, errors.ratios, errors.change, spline.cspl.x[1:-1])
-    return _repaired(spline, *best, v_max, a_max, solves=solves, best_time=best_time)
+    return _repaired(spline, *best, v_max, a_max, solves=solves, best_time=best_time, band=band)
 
 
-def _repaired(spline, grid, sd, errors: _Errors, cap, v_max, a_max, *, solves: int, best_time: float):
+def _repaired(
+    spline, grid, sd, errors: _Errors, cap, v_max, a_max, *, solves: int, best_time: float, band=None
+):
     """Return the timing (:class:`_Solved`), its overshoot beyond 1 + _LOCAL_TOL removed locally.
 
     TOPP-RA imposes the limits at the gridpoints only, and the refinement stops short of
@@ -905,7 +935,7 @@ def _repaired(spline, grid, sd, errors: _Errors, cap, v_max, a_max, *, solves: i
         cap = np.where(f_v < 1.0, np.minimum(cap, f_v * sd**2), cap)
         alpha = alpha * f_a
         try:
-            sd = _solve_once(spline, grid, _limits(v_max, a_max, cap, alpha))
+            sd = _solve_once(spline, grid, _limits(v_max, a_max, cap, alpha, band))
         except InfeasibleProblem:
             break  # pragma: no cover - lower limits near a timing that met the others
         solves += 1
