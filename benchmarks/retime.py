@@ -1,6 +1,12 @@
 """Jerk-limited retiming (issue 22, item 2) against TOPP-RA alone and ruckig, on the FR3's limits.
 
     python benchmarks/retime.py [--paths 100] [--waypoints 5 10 20] [--out benchmarks/retime.md]
+    python benchmarks/retime.py --against OTHER_TREE [--jerk 5000] [--paths 100]
+
+With ``--against``, this tree's ``retime`` and another checkout's (run in a worker process
+of its own, ``PYTHONPATH=OTHER_TREE``) are called alternately on each of the same paths,
+the order swapped from path to path, each timed in its own process (CPU: time.thread_time);
+printed: their CPU medians (max) with and without ``j_max``, and the durations' ratios.
 
 Random 7-joint paths (seeded walks of N(0, 0.3 rad) steps through ``--waypoints`` points),
 the FR3's limits: its rectangular velocity limits [2, 1, 1.5, 1.25, 3, 1.5, 3] rad/s,
@@ -127,13 +133,125 @@ def run(paths: int, waypoints: int, seed: int):
     return {key: np.array([r[key] for r in rows]) for key in rows[0]}
 
 
+def walks(paths: int, waypoints: int, seed: int) -> list[np.ndarray]:
+    """The benchmark's random walks: ``paths`` of ``waypoints`` 7-joint waypoints, N(0, 0.3 rad) steps."""
+    rng = np.random.default_rng(seed)
+    return [np.cumsum(rng.normal(scale=0.3, size=(waypoints, 7)), axis=0) for _ in range(paths)]
+
+
+def one_call(W: np.ndarray, jerk: float | None) -> dict:
+    """Retime W with the FR3's v, a (and j_max = jerk): CPU [s] (thread time), duration [s], solves."""
+    c0 = time.thread_time()
+    timed = retime(W, v_max=FR3_V, a_max=FR3_A, j_max=None if jerk is None else np.full(7, jerk))
+    return dict(cpu=time.thread_time() - c0, duration=timed.duration, solves=timed.info["solves"])
+
+
+def worker() -> None:
+    """Answer one JSON request per line on stdin (waypoints, seed, path index, jerk) with :func:`one_call`."""
+    import json
+    import sys
+
+    cache: dict = {}
+    for line in sys.stdin:
+        request = json.loads(line)
+        key = (request["paths"], request["waypoints"], request["seed"])
+        if key not in cache:
+            cache[key] = walks(*key)
+        print(json.dumps(one_call(cache[key][request["index"]], request["jerk"])), flush=True)
+
+
+def against(other: str, paths: int, waypoint_counts: list[int], seed: int, jerk: float) -> str:
+    """Interleave this tree's retime with ``other``'s on the same paths; return the report (markdown)."""
+    import json
+    import subprocess
+    import sys
+
+    env = dict(os.environ, PYTHONPATH=other)
+    proc = subprocess.Popen(
+        [sys.executable, __file__, "--worker"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+
+    def theirs(request: dict) -> dict:
+        assert proc.stdin is not None and proc.stdout is not None
+        proc.stdin.write(json.dumps(request) + "\n")
+        proc.stdin.flush()
+        return json.loads(proc.stdout.readline())
+
+    load_before, started = os.getloadavg(), time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    warm = dict(paths=1, waypoints=10, seed=0, index=0, jerk=jerk)
+    theirs(warm)
+    one_call(walks(1, 10, 0)[0], jerk)  # imports and first-use builds out of the timings
+    lines = [
+        f"`python benchmarks/retime.py --against OTHER --jerk {jerk:g} --paths {paths}`: this tree and"
+        f" OTHER alternately on each path (J = {jerk:g} rad/s³, A / J = {1e3 * FR3_A[0] / jerk:.3g} ms),"
+        " CPU per call.",
+        "",
+        "| waypoints | jerk-limited CPU [ms], other → this, median (max) | ratio of medians |"
+        " TOPP-RA alone CPU [ms], other → this | jerk-limited duration this / other, median (min, max) |"
+        " TOPP-RA alone, this / other, median (min, max) |"
+        " jerk-limited / TOPP-RA alone, other → this, median (max) |",
+        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for k in waypoint_counts:
+        rows = {"ours": [], "theirs": []}
+        for i, W in enumerate(walks(paths, k, seed + k)):
+            for jerk_i in (jerk, None):
+                request = dict(paths=paths, waypoints=k, seed=seed + k, index=i, jerk=jerk_i)
+                pair = [lambda W=W, j=jerk_i: one_call(W, j), lambda r=request: theirs(r)]
+                first, second = pair if i % 2 == 0 else pair[::-1]
+                a, b = first(), second()
+                ours, other_ = (a, b) if i % 2 == 0 else (b, a)
+                rows["ours"].append((jerk_i is None, ours))
+                rows["theirs"].append((jerk_i is None, other_))
+
+        def column(who, alone, key, rows=rows):
+            return np.array([r[key] for flag, r in rows[who] if flag == alone])
+
+        med = np.median
+        cj, cj_o = 1e3 * column("ours", False, "cpu"), 1e3 * column("theirs", False, "cpu")
+        ct, ct_o = 1e3 * column("ours", True, "cpu"), 1e3 * column("theirs", True, "cpu")
+        dj = column("ours", False, "duration") / column("theirs", False, "duration")
+        dt_ = column("ours", True, "duration") / column("theirs", True, "duration")
+        rj = column("ours", False, "duration") / column("ours", True, "duration")
+        rj_o = column("theirs", False, "duration") / column("theirs", True, "duration")
+        lines.append(
+            f"| {k} | {med(cj_o):.1f} ({cj_o.max():.1f}) → {med(cj):.1f} ({cj.max():.1f}) |"
+            f" {med(cj) / med(cj_o):.2f} |"
+            f" {med(ct_o):.1f} → {med(ct):.1f} | {med(dj):.4f} ({dj.min():.4f}, {dj.max():.4f}) |"
+            f" {med(dt_):.4f} ({dt_.min():.4f}, {dt_.max():.4f}) |"
+            f" {med(rj_o):.4f} ({rj_o.max():.4f}) → {med(rj):.4f} ({rj.max():.4f}) |"
+        )
+    proc.stdin.close()  # type: ignore[union-attr]
+    proc.wait()
+    load_after = os.getloadavg()
+    lines += [
+        "",
+        f"Machine: {os.cpu_count()} cores, shared with other jobs; run started {started}; load average"
+        f" {load_before[0]:.2f} before, {load_after[0]:.2f} after.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--paths", type=int, default=100)
     parser.add_argument("--waypoints", type=int, nargs="+", default=[5, 10, 20])
     parser.add_argument("--seed", type=int, default=22)
     parser.add_argument("--out", default=None)
+    parser.add_argument("--against", default=None, help="another checkout to interleave with")
+    parser.add_argument("--jerk", type=float, default=float(FR3_J[0]), help="j_max [rad/s³] with --against")
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.worker:
+        worker()
+        return
+    if args.against:
+        print(against(args.against, args.paths, args.waypoints, args.seed, args.jerk))
+        return
     import ruckig
 
     load_before, started = os.getloadavg(), time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())

@@ -176,3 +176,24 @@ def test_the_planned_path_at_the_fr3_limits(planned):
     arm, traj = planned
     a = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
     _check(arm, traj.q, arm.v_max, a, 500.0 * a)
+
+
+@derandomized(8)
+@given(seed=st.integers(0, 2**32 - 1), K=st.sampled_from([10, 20]))
+def test_sparse_walks_without_jerk_limit_stay_near_the_fine_grid_optimum(seed, K):
+    """10 or 20 waypoints (a spline piece of ~0.5 rad each): within 1.25 % of toppra on 5,000 segments.
+
+    The first grid has 20 segments per waypoint (at least 120): on 10 waypoints its 121 points
+    ended 1.3 % (median; up to 1.9 %) above the fine grid's optimum, 200 points 0.8 % (up to
+    1.0 %); on 20, 200 points refined to 2.9 solves and 1.5 %, 400 took 2 solves and 0.8 %.
+    The limits by finite differences of the samples.
+    """
+    rng = np.random.default_rng(seed)
+    W = np.cumsum(rng.normal(scale=0.3, size=(K, 7)), axis=0)
+    v, a = np.array([2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0]), np.full(7, 10.0)
+    timed = retime(W, v_max=v, a_max=a)
+    h = np.diff(timed.t)
+    qd = np.diff(timed.q, axis=0) / h[:, None]
+    qdd = np.diff(qd, axis=0) / h[1:, None]
+    assert np.all(np.abs(qd) <= 1.005 * v) and np.all(np.abs(qdd) <= 1.01 * a)
+    assert timed.duration <= 1.0125 * _toppra_fine(W, v, a)

@@ -335,9 +335,14 @@ WIGGLY = np.array(
 
 
 def test_a_repaired_stream_is_verified_and_an_unrepaired_one_refused(monkeypatch):
+    import importlib
+
     import planner.timing.jerk as jerk
     from planner.errors import NotConverged
 
+    # on the first grid of 10 segments per waypoint (before retime5) this stream needs the
+    # repair; on 20 it is within its limits at once
+    monkeypatch.setattr(importlib.import_module("planner.timing.retime"), "_PER_WAYPOINT", 10)
     timed = retime(WIGGLY, v_max=1.0, a_max=8.0, j_max=3000.0)
     assert timed.info["rounds"] > 1 and timed.info["solves"] > 1
     check_stream(timed, WIGGLY, 1.0, 8.0, 3000.0)

@@ -20,9 +20,13 @@ grid segment, as toppra's ``ParametrizeConstAccel``) and refines the grid where 
 (adaptive refinement, at most 6 solves, and 2 local re-solves; TOPP-RA's cost is linear in the
 gridpoints):
 
-* the first grid is ≥ 120 uniform segments, and every knot interval shorter than one of
-  them is cut in 4: a dense path that nearly stops or reverses crowds its chord-length
-  knots, and q'' peaks there over a stretch far shorter than a segment;
+* the first grid is max(120, 20 K) uniform segments (at most 1000; K waypoints: about 20
+  per spline piece, where TOPP-RA's constant s̈ per segment loses time on a long piece:
+  10 random FR3 walks of 10 waypoints on 121 points ended 1.3 % above toppra on 5,000, on
+  200 0.8 %; 20 waypoints on 200 points refined to 2.9 solves and 1.5 %, on 400 2 solves and
+  0.8 %), and every knot interval shorter than one of them is cut in 4: a dense path that
+  nearly stops or reverses crowds its chord-length knots, and q'' peaks there over a
+  stretch far shorter than a segment;
 * per segment, the overshoot r_i = max(|q̇_j|/v_max,j, √(|q̈_j|/a_max,j)) is predicted at
   16 points and at the knots inside it (from both sides: a limited piece's q'' jumps
   there), and the change c_i of the constraint terms q'ṡ,
@@ -91,6 +95,7 @@ __all__ = ["retime"]
 _TOL = 0.005
 _ROUNDS = 8
 _GRID = 120
+_PER_WAYPOINT = 20  # first-grid segments per waypoint, at least
 _RESOLVE = 1.03
 _REFINE_TOL = 0.005
 _CHANGE = 0.75
@@ -650,7 +655,7 @@ def _geometric_path(Q: np.ndarray, limits) -> _GeometricPath:
     coefficients, jumps = _limited_slopes(ss, Q, spline_c, limits)
     spline = _Path(ss, Q, coefficients)
     spline.jumps = jumps
-    grid = _initial_grid(ss, min(max(_GRID, 10 * Q.shape[0]), 1000), jumps)
+    grid = _initial_grid(ss, min(max(_GRID, _PER_WAYPOINT * Q.shape[0]), 1000), jumps)
     limited = int(np.sum(np.any(coefficients != spline_c.c, axis=(0, 2))))
     return _GeometricPath(Q, ss, spline, limited, grid)
 
