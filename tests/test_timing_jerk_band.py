@@ -15,10 +15,11 @@ from __future__ import annotations
 import importlib
 
 import numpy as np
+import pytest
 from conftest import derandomized
 from hypothesis import given
 from hypothesis import strategies as st
-from test_timing_jerk import check_stream
+from test_timing_jerk import check_stream, random_case
 
 from planner.timing import retime
 
@@ -78,3 +79,20 @@ def test_long_ramps_keep_every_limit_near_toppra(seed, ramp, K):
     check_stream(timed, W, FR3_V, A, J)
     fastest = retime(W, v_max=FR3_V, a_max=A).duration
     assert timed.duration <= (1.15 if K == 10 else 1.25) * fastest, (timed.duration / fastest, ramp)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(1, 3))
+def test_long_ramps_on_the_random_family(seed):
+    """test_timing_jerk.py's random family (walks, hairpins, repeats, position limits), J = A · [25, 125] s⁻¹.
+
+    A / J 8–40 ms, where TOPP-RA keeps the band: every limit on the samples and between them
+    (2 × 100 paths). Measured on 60 of them (retime5): 0.7 % shorter than with the margin
+    (median; 46 shorter, 12 longer, by up to 4.4 %).
+    """
+    rng = np.random.default_rng(seed)
+    for _ in range(100):
+        _, W, v, a, _, lower, upper = random_case(rng)
+        j = a * rng.uniform(25.0, 125.0, len(a))
+        timed = retime(W, v_max=v, a_max=a, j_max=j, lower=lower, upper=upper)
+        check_stream(timed, W, v, a, j, lower=lower, upper=upper)
