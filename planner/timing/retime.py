@@ -20,9 +20,13 @@ grid segment, as toppra's ``ParametrizeConstAccel``) and refines the grid where 
 (adaptive refinement, at most 6 solves, and 2 local re-solves; TOPP-RA's cost is linear in the
 gridpoints):
 
-* the first grid is ≥ 120 uniform segments, and every knot interval shorter than one of
-  them is cut in 4: a dense path that nearly stops or reverses crowds its chord-length
-  knots, and q'' peaks there over a stretch far shorter than a segment;
+* the first grid is max(120, 20 K) uniform segments (at most 1000; K waypoints: about 20
+  per spline piece, where TOPP-RA's constant s̈ per segment loses time on a long piece:
+  10 random FR3 walks of 10 waypoints on 121 points ended 1.3 % above toppra on 5,000, on
+  200 0.8 %; 20 waypoints on 200 points refined to 2.9 solves and 1.5 %, on 400 2 solves and
+  0.8 %), and every knot interval shorter than one of them is cut in 4: a dense path that
+  nearly stops or reverses crowds its chord-length knots, and q'' peaks there over a
+  stretch far shorter than a segment;
 * per segment, the overshoot r_i = max(|q̇_j|/v_max,j, √(|q̈_j|/a_max,j)) is predicted at
   16 points and at the knots inside it (from both sides: a limited piece's q'' jumps
   there), and the change c_i of the constraint terms q'ṡ,
@@ -58,6 +62,7 @@ trapezoids) two solves give 1.410 s; one uniform dilation of a 1000-point soluti
 from __future__ import annotations
 
 import functools
+import math
 import time
 from typing import Literal, NamedTuple
 
@@ -90,6 +95,7 @@ __all__ = ["retime"]
 _TOL = 0.005
 _ROUNDS = 8
 _GRID = 120
+_PER_WAYPOINT = 20  # first-grid segments per waypoint, at least
 _RESOLVE = 1.03
 _REFINE_TOL = 0.005
 _CHANGE = 0.75
@@ -597,7 +603,31 @@ def _constraint_classes():
                 dq, ddq, np.zeros_like(dq), F, g, None, None, gridpoints, identical=True
             )
 
-    return VelocityCap, LocalAcceleration
+    class Band(LinearConstraint):
+        """|q'_j| u + (σ_j q''_j + r_j q'_j² / (2 V_j)) x ≤ r_j V_j / 2: libfranka's band, linear in (u, x).
+
+        The band a_j ≤ r_j (V_j − v_j) on a joint moving at v_j = q'_j ṡ ≥ 0 (and its mirror,
+        σ_j = sign q'_j): its right side r_j (V_j − |q'_j| √x) is convex in x = ṡ², so its
+        tangent at the velocity limit x = V_j² / q'_j², r_j (V_j / 2 − q'_j² x / (2 V_j)),
+        lies below it; tight at the limit, half of it at rest. ``rate`` r (n,) [1/s],
+        ``v_max`` V (n,) [rad/s]. Collocated (at each gridpoint's own state): on a coarse
+        grid the interpolated rows, r q'² / (2V) (x + 2Δ u) with a large r, bound u far
+        below the band over the whole acceleration phase.
+        """
+
+        def __init__(self, v_max: np.ndarray, rate: np.ndarray):
+            super().__init__()
+            self.v_max, self.rate, self.dof = v_max, rate, len(v_max)
+            self.identical = True
+
+        def compute_constraint_params(self, path, gridpoints):
+            dq, ddq = path(gridpoints, 1), path(gridpoints, 2)
+            sign = np.sign(dq)
+            curvature = sign * ddq + self.rate * dq**2 / (2.0 * self.v_max)
+            F, g = np.eye(self.dof), self.rate * self.v_max / 2.0
+            return sign * dq, curvature, np.zeros_like(dq), F, g, None, None
+
+    return VelocityCap, LocalAcceleration, Band
 
 
 class _GeometricPath(NamedTuple):
@@ -625,7 +655,7 @@ def _geometric_path(Q: np.ndarray, limits) -> _GeometricPath:
     coefficients, jumps = _limited_slopes(ss, Q, spline_c, limits)
     spline = _Path(ss, Q, coefficients)
     spline.jumps = jumps
-    grid = _initial_grid(ss, min(max(_GRID, 10 * Q.shape[0]), 1000), jumps)
+    grid = _initial_grid(ss, min(max(_GRID, _PER_WAYPOINT * Q.shape[0]), 1000), jumps)
     limited = int(np.sum(np.any(coefficients != spline_c.c, axis=(0, 2))))
     return _GeometricPath(Q, ss, spline, limited, grid)
 
@@ -683,6 +713,89 @@ def _left_side_class():
     return LeftSide
 
 
+@functools.lru_cache(maxsize=1)
+def _toppra_class():
+    """Return toppra's ``TOPPRA`` with its solver wrapper, Seidel's, built directly (once per process).
+
+    toppra's ``ReachabilityAlgorithm.__init__`` calls ``toppra.solverwrapper.available_solvers``
+    on every instance, which tries to import ecos, qpoases and cvxpy each time (a failed import
+    is not cached: a search of the whole ``sys.path``, about 0.25 ms each solve idle, 1.3 ms
+    at load 10), and then, for constraints that are all linear, chooses the first one
+    available, always ``"seidel"``: ``seidelWrapper(constraints, path, gridpoints,
+    solve_lp1d=True)``. This subclass makes that same wrapper without the search, and its
+    :meth:`rest_to_rest` is ``compute_parameterization(0, 0)``'s ṡ, bit for bit
+    (tests/test_timing.py).
+    """
+    from toppra.algorithm import TOPPRA
+    from toppra.algorithm.algorithm import ParameterizationAlgorithm
+    from toppra.constants import MAX_TRIES, SMALL, TINY
+    from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
+
+    class SeidelTOPPRA(TOPPRA):
+        """toppra's TOPPRA on linear constraints, with the Seidel solver wrapper it would choose."""
+
+        def __init__(self, constraint_list, path, gridpoints):
+            ParameterizationAlgorithm.__init__(self, constraint_list, path, gridpoints=gridpoints)
+            self.solver_wrapper = seidelWrapper(self.constraints, self.path, self.gridpoints, solve_lp1d=True)
+
+        def rest_to_rest(self) -> np.ndarray | None:
+            """Return ṡ (N + 1,) of the time-optimal rest-to-rest parametrization, None where toppra has none.
+
+            toppra's ``compute_parameterization(0, 0)``: the same stage LPs in the same order
+            with the same arguments and the same arithmetic on their results. Backward, the
+            controllable sets K_i = [min, max] of x_i = ṡ_i² (objective ∓x + 10⁻⁹ u) given
+            x_{i+1} ∈ K_{i+1}, K_N = {0}, the lower end clipped at 0; none if a bound is NaN,
+            or if x_0 = 0 is not in K_0 (to 10⁻⁵). Forward, from x_0 = 0, the largest u_i
+            (objective −2Δ_i u) with x_{i+1} = x_i + 2Δ_i u_i ∈ K_{i+1}, made max(x − 10⁻⁸,
+            0.9999 x) and clipped into K_{i+1}; a failed step retries from x_i reduced to
+            max(x_i − 10⁻⁸, 0.999 x_i), at most 10 times in a row, else NaN from there on.
+            Without toppra's per-stage NumPy temporaries, NaN checks of arrays and logging
+            (3.2 → 1.3 ms a solve on 120 segments).
+            """
+            wrapper, N = self.solver_wrapper, self._N
+            solve, nan = wrapper.solve_stagewise_optim, math.nan
+            up = np.zeros(wrapper.get_no_vars())
+            up[0], up[1] = 1e-9, -1.0
+            down = -up
+            K = np.zeros((N + 1, 2))
+            low = high = 0.0
+            for i in range(N - 1, -1, -1):
+                upper = solve(i, None, up, nan, nan, low, high)[1]
+                lower = solve(i, None, down, nan, nan, low, high)[1]
+                if lower < 0:
+                    lower = 0.0
+                if math.isnan(lower) or math.isnan(upper):
+                    return None
+                K[i, 0] = low = lower
+                K[i, 1] = high = upper
+            if SMALL < K[0, 0] or K[0, 1] + SMALL < 0.0:  # x_0 = 0 is not controllable
+                return None
+            deltas = wrapper.get_deltas()
+            xs = np.zeros(N + 1)
+            forward = np.zeros(wrapper.get_no_vars())
+            forward[1] = -1.0
+            tries, i = 0, 0
+            while i < N:
+                forward[0] = -2 * deltas[i]
+                x = xs[i]
+                u = solve(i, None, forward, x, x, K[i + 1, 0], K[i + 1, 1])[0]
+                if math.isnan(u):  # pragma: no cover - toppra's recovery from a slightly infeasible step
+                    if tries < MAX_TRIES:
+                        xs[i] = max(xs[i] - TINY, 0.999 * xs[i])
+                        tries += 1
+                        continue
+                    xs[i + 1 :] = nan
+                    break
+                tries = 0
+                x_next = xs[i] + 2 * deltas[i] * u
+                x_next = max(x_next - TINY, 0.9999 * x_next)
+                xs[i + 1] = min(K[i + 1, 1], max(K[i + 1, 0], x_next))
+                i += 1
+            return np.sqrt(xs)
+
+    return SeidelTOPPRA
+
+
 def _solve_once(spline, grid: np.ndarray, constraints: list) -> np.ndarray:
     """Return TOPP-RA's rest-to-rest ṡ (M,) on ``grid`` [1/s], ≥ 0.
 
@@ -690,17 +803,15 @@ def _solve_once(spline, grid: np.ndarray, constraints: list) -> np.ndarray:
     InfeasibleProblem when it finds no parametrization or stops the motion on a whole
     segment (ṡ = 0 at both its ends: it would take forever).
     """
-    import toppra.algorithm as algo
-
     chord = _Chord(spline)
     gridpoints = grid * chord.scale
     gridpoints[-1] = chord.scale
     if spline.jumps.size:  # q'' jumps at some knots: the acceleration rows from the left too
         left = _left_side_class()
         constraints = constraints + [left(c) for c in constraints if not getattr(c, "velocity_only", False)]
-    instance = algo.TOPPRA(constraints, chord, gridpoints=gridpoints)
+    instance = _toppra_class()(constraints, chord, gridpoints)
     with silenced():
-        _, sd, _ = instance.compute_parameterization(0.0, 0.0)
+        sd = instance.rest_to_rest()
     if sd is not None:
         sd = sd / chord.scale
     if sd is None or not np.all(np.isfinite(sd)):
@@ -737,23 +848,27 @@ class _Solved(NamedTuple):
     alpha: np.ndarray
 
 
-def _limits(v_max, a_max, cap=None, alpha=None) -> list:
+def _limits(v_max, a_max, cap=None, alpha=None, band=None) -> list:
     """Return toppra's constraints: the joint velocity and acceleration limits, locally lowered.
 
     ``cap`` (M,) bounds ṡ² at the gridpoints [1/s²] with the velocity limits (VelocityCap);
     ``alpha`` (M,) scales the acceleration limits per gridpoint (LocalAcceleration). Without
-    them, toppra's own joint velocity and acceleration constraints.
+    them, toppra's own joint velocity and acceleration constraints. ``band`` (V (n,), r (n,)),
+    when given, adds libfranka's acceleration band a_j ≤ r_j (V_j − |v_j|), linearized (Band).
     """
     velocity, acceleration = _constraints(tuple(v_max), tuple(a_max))
+    cap_class, local_class, band_class = _constraint_classes()
+    extra = [] if band is None else [band_class(*band)]
     if cap is None and alpha is None:
-        return [velocity, acceleration]
-    cap_class, local_class = _constraint_classes()
+        return [velocity, acceleration, *extra]
     if alpha is not None:
         acceleration = local_class(a_max, alpha)
-    return [acceleration, cap_class(v_max, np.full(len(alpha), _BIG) if cap is None else cap)]
+    return [acceleration, cap_class(v_max, np.full(len(alpha), _BIG) if cap is None else cap), *extra]
 
 
-def _solve(spline, grid: np.ndarray, v_max, a_max, *, cap=None, refinements=_REFINE_ROUNDS) -> _Solved:
+def _solve(
+    spline, grid: np.ndarray, v_max, a_max, *, cap=None, band=None, refinements=_REFINE_ROUNDS
+) -> _Solved:
     """Solve TOPP-RA on ``grid``, refined where the solution is off, then repaired locally (module docstring).
 
     ``cap(grid)``, when given, returns a bound (M,) on ṡ² at a grid's points [1/s²]
@@ -770,7 +885,7 @@ def _solve(spline, grid: np.ndarray, v_max, a_max, *, cap=None, refinements=_REF
         solves += 1
         x = None if cap is None else cap(grid)
         try:
-            sd = _solve_once(spline, grid, _limits(v_max, a_max, x))
+            sd = _solve_once(spline, grid, _limits(v_max, a_max, x, band=band))
         except InfeasibleProblem:
             if best is None:
                 raise
@@ -785,10 +900,12 @@ def _solve(spline, grid: np.ndarray, v_max, a_max, *, cap=None, refinements=_REF
         if not refine or solves > refinements:
             break
         grid = _refine(grid, errors.ratios, errors.change, spline.cspl.x[1:-1])
-    return _repaired(spline, *best, v_max, a_max, solves=solves, best_time=best_time)
+    return _repaired(spline, *best, v_max, a_max, solves=solves, best_time=best_time, band=band)
 
 
-def _repaired(spline, grid, sd, errors: _Errors, cap, v_max, a_max, *, solves: int, best_time: float):
+def _repaired(
+    spline, grid, sd, errors: _Errors, cap, v_max, a_max, *, solves: int, best_time: float, band=None
+):
     """Return the timing (:class:`_Solved`), its overshoot beyond 1 + _LOCAL_TOL removed locally.
 
     TOPP-RA imposes the limits at the gridpoints only, and the refinement stops short of
@@ -823,7 +940,7 @@ def _repaired(spline, grid, sd, errors: _Errors, cap, v_max, a_max, *, solves: i
         cap = np.where(f_v < 1.0, np.minimum(cap, f_v * sd**2), cap)
         alpha = alpha * f_a
         try:
-            sd = _solve_once(spline, grid, _limits(v_max, a_max, cap, alpha))
+            sd = _solve_once(spline, grid, _limits(v_max, a_max, cap, alpha, band))
         except InfeasibleProblem:
             break  # pragma: no cover - lower limits near a timing that met the others
         solves += 1
