@@ -204,3 +204,41 @@ def test_a_path_with_repeats_resting_on_both_limits_is_timed_near_its_bang_bang_
     ]
     bound = sum(D / v + v / a if D > v**2 / a else 2.0 * np.sqrt(D / a) for D in stretches)
     assert bound <= timed.duration <= 1.15 * bound
+
+
+FR3_V = np.array([2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0])  # [rad/s]
+
+
+def _walk_in_a_tight_box(seed: int, walk: int):
+    """Walk ``walk`` of seed ``seed``: 8 waypoints of 7 joints, limits 0 … 0.05 rad outside its range."""
+    rng = np.random.default_rng(seed)
+    for _ in range(walk + 1):
+        W = np.cumsum(rng.normal(scale=0.3, size=(8, 7)), axis=0)
+        lower, upper = W.min(axis=0) - rng.uniform(0, 0.05, 7), W.max(axis=0) + rng.uniform(0, 0.05, 7)
+    return W, lower, upper
+
+
+def test_walks_in_a_tight_box_are_timed_where_seidels_stage_lp_fails(monkeypatch):
+    """Random walks whose limits sit 0 … 0.05 rad outside them: every one is timed, within its limits.
+
+    Held out (retime5's review): 10 of these 60 (seeds 0 … 9, 6 walks each) were refused as
+    InfeasibleProblem: toppra's Seidel LP returned NaN on a feasible stage next to a knot where
+    the limited path's q'' jumps (the same LP by HiGHS: an optimum, no row violated). Such
+    stages are now solved again by HiGHS. Checked by finite differences of the samples, the
+    limits and the path (``_check``); the HiGHS stage solves are counted (the family meets them).
+    """
+    import sys
+
+    module = sys.modules["planner.timing.retime"]
+    calls = []
+    original = getattr(module, "_highs_stage", None)  # None before the HiGHS stage solves
+    if original is not None:
+        monkeypatch.setattr(module, "_highs_stage", lambda *a: calls.append(1) or original(*a))
+    for seed in range(10):
+        for walk in range(6):
+            W, lower, upper = _walk_in_a_tight_box(seed, walk)
+            timed = retime(W, v_max=FR3_V, a_max=10.0, lower=lower, upper=upper)
+            # the path: every waypoint passed (``_check``); the curve between them bends up to
+            # ~0.5 rad off the polyline on these walks, so the polyline distance is not a test here
+            _check(timed, W, lower, upper, FR3_V, 10.0, path_tol=1.0)
+    assert len(calls) > 0

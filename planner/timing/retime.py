@@ -724,7 +724,8 @@ def _toppra_class():
     available, always ``"seidel"``: ``seidelWrapper(constraints, path, gridpoints,
     solve_lp1d=True)``. This subclass makes that same wrapper without the search, and its
     :meth:`rest_to_rest` is ``compute_parameterization(0, 0)``'s ṡ, bit for bit
-    (tests/test_timing.py).
+    (tests/test_timing.py), where Seidel's method solves every stage; a stage it returns NaN
+    for is solved by HiGHS (:meth:`SeidelTOPPRA._stage`).
     """
     from toppra.algorithm import TOPPRA
     from toppra.algorithm.algorithm import ParameterizationAlgorithm
@@ -737,6 +738,29 @@ def _toppra_class():
         def __init__(self, constraint_list, path, gridpoints):
             ParameterizationAlgorithm.__init__(self, constraint_list, path, gridpoints=gridpoints)
             self.solver_wrapper = seidelWrapper(self.constraints, self.path, self.gridpoints, solve_lp1d=True)
+            self._rows: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+        def _stage(self, i, g, x_min, x_max, x_next_min, x_next_max) -> tuple[float, float]:
+            """Return (u, x) of stage i's LP by Seidel's method, or by HiGHS where Seidel gives NaN.
+
+            Seidel's 2-D LP returns NaN on some degenerate stages that are feasible (held out:
+            8-waypoint walks with position limits 0 … 0.05 rad outside them, 10 of 60 refused as
+            infeasible, the stage next to a knot where q'' jumps; HiGHS solves the same rows, no
+            row violated). Only then is the stage solved again: the same rows, g·(u, x) minimized
+            under A (u, x) ≤ b, x_min ≤ x ≤ x_max, x_next_min ≤ x + 2Δ_i u ≤ x_next_max (NaN: no
+            bound); (NaN, NaN) where HiGHS finds no optimum either.
+            """
+            out = self.solver_wrapper.solve_stagewise_optim(i, None, g, x_min, x_max, x_next_min, x_next_max)
+            if not (math.isnan(out[0]) or math.isnan(out[1])):
+                return out[0], out[1]
+            rows = self._stage_rows(i)
+            return _highs_stage(rows, g, (x_min, x_max), (x_next_min, x_next_max), self._deltas[i])
+
+        def _stage_rows(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+            """Return stage i's rows (A (m, 2), b (m,)) over (u, x) from the wrapper's canonical params."""
+            if i not in self._rows:
+                self._rows[i] = _canonical_rows(self.solver_wrapper.params, self.constraints, i)
+            return self._rows[i]
 
         def rest_to_rest(self) -> np.ndarray | None:
             """Return ṡ (N + 1,) of the time-optimal rest-to-rest parametrization, None where toppra has none.
@@ -753,15 +777,16 @@ def _toppra_class():
             (3.2 → 1.3 ms a solve on 120 segments).
             """
             wrapper, N = self.solver_wrapper, self._N
-            solve, nan = wrapper.solve_stagewise_optim, math.nan
+            self._deltas = wrapper.get_deltas()
+            solve, nan = self._stage, math.nan
             up = np.zeros(wrapper.get_no_vars())
             up[0], up[1] = 1e-9, -1.0
             down = -up
             K = np.zeros((N + 1, 2))
             low = high = 0.0
             for i in range(N - 1, -1, -1):
-                upper = solve(i, None, up, nan, nan, low, high)[1]
-                lower = solve(i, None, down, nan, nan, low, high)[1]
+                upper = solve(i, up, nan, nan, low, high)[1]
+                lower = solve(i, down, nan, nan, low, high)[1]
                 if lower < 0:
                     lower = 0.0
                 if math.isnan(lower) or math.isnan(upper):
@@ -770,7 +795,7 @@ def _toppra_class():
                 K[i, 1] = high = upper
             if SMALL < K[0, 0] or K[0, 1] + SMALL < 0.0:  # x_0 = 0 is not controllable
                 return None
-            deltas = wrapper.get_deltas()
+            deltas = self._deltas
             xs = np.zeros(N + 1)
             forward = np.zeros(wrapper.get_no_vars())
             forward[1] = -1.0
@@ -778,7 +803,7 @@ def _toppra_class():
             while i < N:
                 forward[0] = -2 * deltas[i]
                 x = xs[i]
-                u = solve(i, None, forward, x, x, K[i + 1, 0], K[i + 1, 1])[0]
+                u = solve(i, forward, x, x, K[i + 1, 0], K[i + 1, 1])[0]
                 if math.isnan(u):  # pragma: no cover - toppra's recovery from a slightly infeasible step
                     if tries < MAX_TRIES:
                         xs[i] = max(xs[i] - TINY, 0.999 * xs[i])
@@ -794,6 +819,53 @@ def _toppra_class():
             return np.sqrt(xs)
 
     return SeidelTOPPRA
+
+
+def _canonical_rows(params, constraints, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return A (m, 2), b (m,): toppra's canonical linear constraints at stage i as A (u, x) ≤ b.
+
+    Each constraint's params (a, b, c, F, g, u-bound, x-bound), as toppra's solver wrappers
+    read them: F (a_i u + b_i x + c_i) ≤ g (F, g per stage unless ``identical``), and the
+    bounds on u and x.
+    """
+    A, b = [], []
+    for (a_, b_, c_, F, g, ubound, xbound), constraint in zip(params, constraints, strict=True):
+        if a_ is not None:
+            Fi, gi = (F, g) if constraint.identical else (F[i], g[i])
+            A.append(np.column_stack([Fi @ a_[i], Fi @ b_[i]]))
+            b.append(gi - Fi @ c_[i])
+        if ubound is not None:
+            A.append(np.array([[1.0, 0.0], [-1.0, 0.0]]))
+            b.append(np.array([ubound[i, 1], -ubound[i, 0]]))
+        if xbound is not None:
+            A.append(np.array([[0.0, 1.0], [0.0, -1.0]]))
+            b.append(np.array([xbound[i, 1], -xbound[i, 0]]))
+    return np.vstack(A), np.concatenate(b)
+
+
+def _highs_stage(rows, g, x_range, x_next_range, delta: float) -> tuple[float, float]:
+    """Return (u, x) minimizing g · (u, x) under a stage's rows and ranges (NaN ends: none), by HiGHS.
+
+    ``rows`` (A, b) from :func:`_canonical_rows`; x_next = x + 2 ``delta`` u. (NaN, NaN) when
+    HiGHS finds no optimum.
+    """
+    from scipy.optimize import linprog
+
+    A, b = rows
+    extra_A, extra_b = [], []
+    for (lo, hi), row in ((x_range, (0.0, 1.0)), (x_next_range, (2.0 * delta, 1.0))):
+        if not math.isnan(hi):
+            extra_A.append(row)
+            extra_b.append(hi)
+        if not math.isnan(lo):
+            extra_A.append((-row[0], -row[1]))
+            extra_b.append(-lo)
+    if extra_A:
+        A, b = np.vstack([A, extra_A]), np.concatenate([b, extra_b])
+    result = linprog(np.asarray(g, dtype=float), A_ub=A, b_ub=b, bounds=[(None, None)] * 2, method="highs")
+    if result.status != 0:
+        return math.nan, math.nan
+    return float(result.x[0]), float(result.x[1])
 
 
 def _solve_once(spline, grid: np.ndarray, constraints: list) -> np.ndarray:
