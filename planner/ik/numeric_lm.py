@@ -193,6 +193,12 @@ def box_lm_step(J: np.ndarray, e: np.ndarray, lam: float, lb: np.ndarray, ub: np
     (g < 0 at its lower bound, > 0 at its upper) is released, the most violating first.
     Finite (strictly convex objective); the result satisfies the KKT conditions of the box
     problem.
+
+    Each round is a function of its state (the held set and δ) alone. Where a state recurs
+    the rounds cycle to the end of their budget (a variable with lb = ub, which a held joint
+    of :meth:`planner.ik.polish.Polisher.finish` is, released and blocked again at once: on
+    NearIK's flat descents near half of the calls), and the δ the last round would leave is
+    returned at once: the same δ, bit for bit.
     """
     n = J.shape[1]
     x = _damped_lstsq(J, e, lam)
@@ -200,7 +206,16 @@ def box_lm_step(J: np.ndarray, e: np.ndarray, lam: float, lb: np.ndarray, ub: np
     dq = np.clip(x, lb, ub)
     if not held.any():
         return dq
-    for _ in range(4 * n + 4):
+    rounds = 4 * n + 4
+    states: dict[bytes, int] = {}  # the state at each round's start → that round
+    history: list[np.ndarray] = []  # δ at each round's start
+    for k in range(rounds):
+        key = held.tobytes() + dq.tobytes()
+        if key in states:  # periodic from there on: δ at the start of round `rounds`
+            first = states[key]
+            return history[first + (rounds - first) % (k - first)]
+        states[key] = k
+        history.append(dq)
         free = ~held
         r = e - J[:, held] @ dq[held]
         target = dq.copy()
