@@ -157,3 +157,23 @@ def test_branch_and_bound_never_excludes_a_reachable_target():
     beyond = origin + 1.2 * length * np.array([0.6, 0.0, -0.8])
     prob = numeric._Problem(arm, beyond)
     assert numeric._certified_unreachable(prob)
+
+
+def test_certify_false_skips_the_proof():
+    """certify=False: NotConverged where certify=True proves unreachability; a non-bool is refused.
+
+    HOAP-2 with every range narrowed to ±0.1 rad and a target reached only with joint 1 at 1.5:
+    within the chain's length, excluded by the branch-and-bound over the narrow box.
+    """
+    arm = pl.robots.hoap2()
+    narrow = arm.with_limits(lower=np.full(arm.n, -0.1), upper=np.full(arm.n, 0.1))
+    q = np.zeros(arm.n)
+    q[0] = 1.5
+    target = arm.position(q)
+    with pytest.raises(pl.Unreachable, match="branch-and-bound"):
+        pl.ik.solve_numeric(narrow, target, np.zeros(arm.n))
+    with pytest.raises(pl.errors.NotConverged, match="not proved unreachable") as info:
+        pl.ik.solve_numeric(narrow, target, np.zeros(arm.n), certify=False)
+    assert not isinstance(info.value, pl.Unreachable)
+    with pytest.raises(pl.errors.InvalidInput, match="certify"):
+        pl.ik.solve_numeric(narrow, target, np.zeros(arm.n), certify="no")

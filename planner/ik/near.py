@@ -648,7 +648,7 @@ class NearIK:
                 out.append(p)
         return out
 
-    def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights) -> np.ndarray:
+    def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights, *, certify: bool = True) -> np.ndarray:
         """Return the numeric IK's answer from q_ref, polished and checked.
 
         The numeric IK at its default tol 1e-10, then, where that answer polishes onto no
@@ -661,14 +661,22 @@ class NearIK:
         q_ref). Where Newton's polish stalls on an answer (a singular root),
         :meth:`Polisher.finish` from it, and last from q_ref; NotConverged (saying why,
         :meth:`_not_converged`) when none passes the check or the numeric IK does not
-        converge. Its Unreachable (a proof) passes on.
+        converge. Its Unreachable (a proof) passes on; without ``certify`` it does not try the
+        proof (for a pose a solution of which is known, where the proof can only fail). The
+        retry never tries it: the proof depends on the pose alone, and the first attempt's
+        either failed or was not needed (its answer reached the pose to 1e-10).
         """
         from planner.ik.numeric import solve_numeric
 
         closest, failure = math.inf, None
-        for tol, restarts in ((_NUMERIC_TOL, 50), (POSE_TOL, 0)):  # (the second from q_ref only)
+        for tol, restarts, proof in (
+            (_NUMERIC_TOL, 50, certify),
+            (POSE_TOL, 0, False),
+        ):  # (the second from q_ref only)
             try:
-                q = solve_numeric(self.arm, T, q_ref, closed_form=False, tol=tol, restarts=restarts)
+                q = solve_numeric(
+                    self.arm, T, q_ref, closed_form=False, tol=tol, restarts=restarts, certify=proof
+                )
             except NotConverged as e:
                 failure = e
                 continue
@@ -1169,8 +1177,8 @@ class NearIK:
         found = found or sheets or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
         numeric = None
         if found and self.structure == "srs":  # at aligned axes the numeric IK from ref competes
-            try:
-                numeric = self._numeric(T, ref, w)
+            try:  # (T has verified solutions: no proof of unreachability to try)
+                numeric = self._numeric(T, ref, w, certify=False)
             except (NotConverged, Unreachable):
                 pass
             else:
@@ -1593,12 +1601,14 @@ class NearIK:
         ~1e-2 rad (held-out seed 404040 pose 42, 6 decimals: the 16 nearest landings all stopped
         4e-12 … 7e-8 short, the numeric IK from most of those stops reached the pose, the
         nearest 2.53 from q_ref, where nearest had answered 3.57). From p only (no
-        restarts: their answers are no finish of p, and where p's fails they cost ~50 starts).
+        restarts: their answers are no finish of p, and where p's fails they cost ~50 starts),
+        and without the numeric IK's proof of unreachability where it fails (the pose was
+        reached: the proof can only fail, ~0.4 s each, 5 of the 6 s of a slow call).
         """
         from planner.ik.numeric import solve_numeric
 
         try:
-            q = solve_numeric(self.arm, T, p, closed_form=False, tol=POSE_TOL, restarts=0)
+            q = solve_numeric(self.arm, T, p, closed_form=False, tol=POSE_TOL, restarts=0, certify=False)
         except (NotConverged, Unreachable):
             return p, err
         e = float(np.linalg.norm(search.error_jacobian(q)[0]))

@@ -335,6 +335,7 @@ def solve_numeric(
     seed: int = 0,
     nearest: bool = True,
     closed_form: bool = True,
+    certify: bool = True,
 ) -> np.ndarray:
     """Return a configuration within the joint limits reaching ``target``, (locally) nearest to q0.
 
@@ -368,6 +369,12 @@ def solve_numeric(
         For a pose target on an arm with a closed form (:func:`planner.ik.analytic`: ARMAR-,
         Panda- or SRS-like, recognized by its structure), return that solver's exact global
         nearest solution (default) instead of the numeric local one.
+    certify : bool
+        Where no start finds a solution, try the branch-and-bound proof of unreachability
+        (:func:`_certified_unreachable`, ~0.4 s on a 7-joint arm where it fails) before
+        NotConverged (default). With False, NotConverged at once: for callers that discard
+        the proof (a local retry from a point they already hold) or know the target
+        reachable (they hold a solution), where the proof can only fail.
 
     Returns
     -------
@@ -386,7 +393,7 @@ def solve_numeric(
     Unreachable
         Only with a proof: the target position is farther from the first joint than
         the sum of the link lengths (:func:`_reach_bound`), or a branch-and-bound over
-        the joint limits excludes the target (:func:`_certified_unreachable`); the
+        the joint limits excludes the target (:func:`_certified_unreachable`, with ``certify``); the
         message says which, and which joints a solution without limits violates. Or the
         closed form's: passed on when it carries a proof (``proved``), else only when the
         search from q0 and up to 8 random starts finds no solution either.
@@ -406,6 +413,8 @@ def solve_numeric(
         nearest = check_flag(nearest, "nearest")
     if closed_form is not True and closed_form is not False:
         closed_form = check_flag(closed_form, "closed_form")
+    if certify is not True and certify is not False:
+        certify = check_flag(certify, "certify")
 
     verdict = None  # a closed form's Unreachable without a proof: stands if the search finds nothing
     if closed_form and target_arr.shape == (4, 4):
@@ -466,7 +475,7 @@ def solve_numeric(
             return _verified(prob, q, tol)
     if verdict is not None:
         raise verdict
-    if _certified_unreachable(prob):
+    if certify and _certified_unreachable(prob):
         outside = (
             f"; without limits it is reached with {over}: the target is reachable only outside "
             "the joint limits"

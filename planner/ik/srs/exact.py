@@ -80,7 +80,7 @@ def nearest_exact(
     offer(r)
     offer(polisher.finish(T, r)[0])
     try:
-        x = solve_numeric(polisher.arm, T, q_ref, closed_form=False, tol=tol)
+        x = solve_numeric(polisher.arm, T, q_ref, closed_form=False, tol=tol, certify=False)
     except PlannerError:  # no numeric answer either (NotConverged proves nothing)
         pass
     else:

@@ -604,10 +604,14 @@ class SrsIK:
                 seeds.append(Q[j])
         seeds += [y for x in list(seeds) for y in self._elbow_splits(x, ref, w)]
         p, err = self._polisher.polish(T, np.clip(ref, self.lower, self.upper), patience=_REF_PATIENCE)
-        if err <= _FK_TOL:  # the local solve from ref; and so the numeric IK's from ref (its proof of
-            seeds.append(p)  # an Unreachable, a branch-and-bound, not run where this one fails)
+        if err <= _FK_TOL:  # the local solve from ref; and so the numeric IK's from ref (not its
+            seeds.append(p)  # proof of an Unreachable, a branch-and-bound: p reaches T, it can only fail)
             try:
-                seeds.append(solve_numeric(self.arm, T, ref, closed_form=False, tol=SOLUTION_TOL, restarts=0))
+                seeds.append(
+                    solve_numeric(
+                        self.arm, T, ref, closed_form=False, tol=SOLUTION_TOL, restarts=0, certify=False
+                    )
+                )
             except PlannerError:
                 pass
         uniform = bool(np.all(w == w[0]) and w[0] > 0.0)
