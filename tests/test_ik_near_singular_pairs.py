@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 from conftest import derandomized
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 from test_ik_near_rounded import pose_error, rounded  # noqa: F401 (the fixture)
 
@@ -158,6 +158,7 @@ def test_pair_members_stay_on_their_families(rounded, monkeypatch):  # noqa: F81
         return real(search, y, F, *args, **kwargs)
 
     monkeypatch.setattr(near, "reduced_solve", capture)
+    monkeypatch.setattr(ik, "_pair_landed", lambda *args, **kwargs: [])  # (landings: off the family)
     ik._pair_members(T, q_ref, None, [q])
     assert seeds
     omega = pl.ik.numeric_lm.chain_of(arm).error_jacobian(q, T[:3, 3], T[:3, :3])[1][3:]
@@ -178,3 +179,74 @@ def test_pair_members_stay_on_their_families(rounded, monkeypatch):  # noqa: F81
                     best = min(best, float(((ta[ok] - q_ref[a]) ** 2 + (tb[ok] - q_ref[b]) ** 2).min()))
             got = (y[a] - q_ref[a]) ** 2 + (y[b] - q_ref[b]) ** 2
             assert got <= best + 1e-9, (a, got, best)
+
+
+# benchmarks/ik_near_heldout.py --seed 515151, pose 70: (digits, fractions of the ranges, θ2 and θ6, θ4, ...)
+HELD_OUT_70 = (
+    8,
+    np.array([0.5948633544212008, 0.5000000000238732, 0.13334474374163957, 0.7878186691062377,
+              0.7726685495728433, 0.49999999997612676, 0.4631488226323569]),
+    [1e-10, -1e-10],
+    1.2056120205292511,
+    np.zeros(7, dtype=int),
+    np.array([0.21497152692620194, 0.825832200240095, 0.12429813571028255, 0.9414891847923095,
+              0.6984283741850448, 0.14148638607005853, 0.17070078433600133]),
+)  # fmt: skip
+
+
+@derandomized(8)
+@given(case=both_pairs())
+@example(case=HELD_OUT_70)
+def test_nearest_at_both_pairs_against_random_starts(rounded, case):  # noqa: F811
+    """Across the family, the held-out truth: nearest no farther than the multistart's best.
+
+    The best of q and the numeric IK's descended answers from q_ref, q and 8 random starts
+    (:func:`multistart`).
+
+    The example is held-out 515151 pose 70 (θ2 = 1e-10, θ6 = −1e-10, θ4 = 1.2056): nearest
+    answered 3.29376 from q_ref, the pair members' seeds (q_ref projected onto both pairs' sums,
+    the members' own splits) all slid into a farther arc of the real solution curve, where the
+    numeric IK from q_ref, descended, reaches 3.27516. With the landings of a lattice over the
+    pair family (:func:`planner.ik.aligned.pair_landings`): 3.27406.
+    """
+    digits, u, small, bend, edge, u_ref = case
+    arm, ik = rounded(digits, 0.0, 0)
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    q = np.where(edge < 0, lo, np.where(edge > 0, hi, lo + u * (hi - lo)))
+    q[1], q[3], q[5] = small[0], math.copysign(min(abs(bend), hi[3]), bend), small[1]
+    q_ref = lo + u_ref * (hi - lo)
+    T = arm.fk(q)
+    s = ik.nearest(T, q_ref)
+    assert np.all(s >= lo) and np.all(s <= hi) and pose_error(arm, s, T) <= 1e-12
+    starts = np.random.default_rng(int(1e6 * u[0])).uniform(lo, hi, (8, 7))
+    best, where = multistart(arm, ik, T, q, q_ref, starts)
+    assert np.linalg.norm(s - q_ref) <= best + 1e-9, (q.tolist(), q_ref.tolist(), where)
+
+
+def test_pair_landings_of_one_pair_are_the_triples_lattice_of_that_pair(rounded):  # noqa: F811
+    """pair_landings over one pair (a, b) lands the points landings does for the set A = {a, b}.
+
+    Both cover the family θ_a + s θ_b = c (θ_(a+b)/2 = 0) with the same lattice and land it with
+    F = {a}; over both pairs the product of the two lattices, whose points the reduced iteration
+    solves (F the pairs' first joints).
+    """
+    from planner.ik import aligned
+
+    arm, ik = rounded(6, 0.0, 0)
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    q = lo + np.array([0.3, 0.5, 0.6, 0.7, 0.4, 0.5, 0.8]) * (hi - lo)
+    q[1], q[5] = 1e-9, 0.0
+    search = ik._polisher._search(arm.fk(q))
+    senses = np.ones(7)
+    for a, b in ((0, 2), (4, 6)):
+        A = np.isin(np.arange(7), [a, b])
+        want = aligned.landings(search, q, A, senses, lo, hi, spacing=0.25)
+        got = aligned.pair_landings(search, q, [(a, b)], senses, lo, hi, spacing=0.25)
+        assert len(got) > 10
+        np.testing.assert_array_equal(got, want)
+    both = aligned.pair_landings(search, q, [(0, 2), (4, 6)], senses, lo, hi, spacing=0.25)
+    assert len(both) > len(want) and np.all(both >= lo) and np.all(both <= hi)
+    # the points seed reduced_solve (F = the pairs' first joints): most reach the pose
+    F = np.isin(np.arange(7), [0, 4])
+    reached = sum(aligned.reduced_solve(search, z, F, lo, hi, tol=1e-13)[1] <= 5e-13 for z in both[::25])
+    assert reached >= 0.5 * len(both[::25])

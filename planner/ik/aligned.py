@@ -50,6 +50,7 @@ __all__ = [
     "family_seeds",
     "flips",
     "landings",
+    "pair_landings",
     "reduced_solve",
     "slide",
     "split",
@@ -441,25 +442,74 @@ def landings(
     unconstrained (b moves by ~the arm's deviation), on all lattice points at once (stacked
     SVDs), and the points clipped into [lower, upper].
     """
-    c = float(sense[A] @ x[A])
+    idx = np.flatnonzero(A)
     base = x.copy()
     base[_even_between(A)] = 0.0
-    idx = np.flatnonzero(A)
     s, lo, hi = _phi_ranges(idx, sense, lower, upper)
+    phi = _lattice(float(sense[A] @ x[A]), lo, hi, spacing)
+    Y = np.repeat(base[None], len(phi), 0)
+    Y[:, idx] = s * phi if len(phi) else Y[:, idx]
+    F = A.copy()
+    F[idx[-1]] = False
+    return _land(search, Y, F, lower, upper, spacing)
+
+
+def pair_landings(
+    search,
+    x: np.ndarray,
+    pairs: list[tuple[int, int]],
+    sense: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    *,
+    spacing: float,
+) -> np.ndarray:
+    """Return predicted points of the real solution curves over x's pair family: (m, 7).
+
+    With the elbow bent and θ2 (θ6) at 0, axes 1 and 3 (5 and 7) coincide on the ideal arm, and
+    its solutions keep only each pair's θ_a + s_b θ_b = c (``pairs`` the (a, b), s = ``sense``
+    (7,) ±1 at b, +1 at a), the joint between at 0: a family of one free parameter per pair,
+    near which the real arm's solutions are a curve (one pair: through it; both: in the
+    2-dimensional family). The lattice of :func:`landings` per pair (θ_a on cells of
+    ``spacing``, θ_b from the sum on every turn within its range), over both pairs their
+    product, each point landed as there (F the pairs' first joints).
+    """
+    Y = x[None].copy()
+    F = np.zeros(7, dtype=bool)
+    for a, b in pairs:
+        idx = np.array([a, b])
+        s, lo, hi = _phi_ranges(idx, sense, lower, upper)
+        phi = s * _lattice(float(sense[idx] @ x[idx]), lo, hi, spacing)
+        Y = np.repeat(Y, len(phi), 0)
+        Y[:, idx] = np.tile(phi, (len(Y) // max(len(phi), 1), 1))
+        Y[:, (a + b) // 2] = 0.0
+        F[a] = True
+    return _land(search, Y, F, lower, upper, spacing)
+
+
+def _lattice(c: float, lo: np.ndarray, hi: np.ndarray, spacing: float) -> np.ndarray:
+    """Return the lattice points φ (m, k) of Σ φ_j = c + 2πk in the box [lo, hi] (:func:`landings`).
+
+    The first k − 1 coordinates on the centres of cells of ``spacing``, the last from the sum
+    of every turn, kept where within its range.
+    """
     cells = [
         lo[j] + spacing * (0.5 + np.arange(max(1, round((hi[j] - lo[j]) / spacing))))
-        for j in range(idx.size - 1)
+        for j in range(lo.size - 1)
     ]
-    grid = np.stack(np.meshgrid(*cells, indexing="ij"), -1).reshape(-1, idx.size - 1)
+    grid = np.stack(np.meshgrid(*cells, indexing="ij"), -1).reshape(-1, lo.size - 1)
     phi = []
     for k in _turns(c, lo, hi):
         dep = c + 2.0 * math.pi * k - grid.sum(1)
         inside = (dep >= lo[-1]) & (dep <= hi[-1])
         phi.append(np.column_stack([grid[inside], dep[inside]]))
-    Y = np.repeat(base[None], sum(len(p) for p in phi), 0)
-    Y[:, idx] = s * np.concatenate(phi) if phi else Y[:, idx]
-    F = A.copy()
-    F[idx[-1]] = False
+    return np.concatenate(phi) if phi else np.zeros((0, lo.size))
+
+
+def _land(search, Y: np.ndarray, F: np.ndarray, lower, upper, spacing: float) -> np.ndarray:
+    """Return the rows of Y (m, 7) landed on the real curves (:func:`landings`), clipped, those kept."""
+    if not len(Y):
+        return Y
     b = ~F
     E, J = _restored(search, Y, b)
     U = np.linalg.svd(J[:, :, b], full_matrices=False)[0]

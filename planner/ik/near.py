@@ -86,6 +86,7 @@ from planner.ik.aligned import (
     family_seeds,
     flips,
     landings,
+    pair_landings,
     reduced_solve,
     slide,
     split,
@@ -1412,6 +1413,7 @@ class NearIK:
         wv = np.ones(7) if w is None else np.maximum(w, 1e-9 * max(float(w.max()), 1e-300))
         search = self._polisher._search(T)
         seeds: list[tuple[float, np.ndarray, np.ndarray]] = []
+        families: dict = {}  # the distinct pair families: key → (member, pairs, senses)
         for x in members:
             if aligned_sets(x, self._small):
                 continue  # the elbow stretched: the triples' families (_reduced)
@@ -1421,14 +1423,22 @@ class NearIK:
             omega = search.error_jacobian(np.clip(x, lo, hi))[1][3:]
             F = np.zeros(7, dtype=bool)
             y = np.clip(x, lo, hi)
+            senses = np.ones(7)
+            key: list = [tuple(pairs)]
             for a, b in pairs:
                 F[a] = True
                 sense = float(np.sign(omega[:, a] @ omega[:, b])) or 1.0
+                senses[b] = sense
                 total = float(x[a] + sense * x[b])
+                key.append(round(total % (2.0 * math.pi), 2))
                 ya = family_member(lo, hi, ref, wv, a, b, sense, total)
                 if not math.isnan(ya):  # (none within both ranges: x's own split, clipped)
                     y[a], y[b] = ya, family._into(sense * (total - ya), lo[b], hi[b])
             seeds.append((_dist(y, ref, w), y, F))
+            rest = ~np.isin(np.arange(7), [j for a, b in pairs for j in (a, (a + b) // 2, b)])
+            families.setdefault(
+                (*key, *np.round(np.clip(x, lo, hi)[rest], 1)), (np.clip(x, lo, hi), pairs, senses)
+            )
         seeds.sort(key=lambda c: c[0])
         out: list[np.ndarray] = []
         tried: list[np.ndarray] = []
@@ -1445,6 +1455,39 @@ class NearIK:
             p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
             if self._passes(T, p[None])[0]:
                 out.append(p)
+        return out + self._pair_landed(T, search, list(families.values()), ref, w, wv)
+
+    def _pair_landed(self, T: np.ndarray, search, families: list, ref: np.ndarray, w, wv) -> list[np.ndarray]:
+        """Return the solutions from the landings of the pair families (:func:`pair_landings`), slid.
+
+        The drawn and projected members of :meth:`_pair_members` can all lie in the basins
+        of farther arcs (held-out 515151 pose 70, 8 decimals, both pairs: 3.29376 from q_ref
+        where a random start's descents reach 3.27513): the landings of a lattice (spacing
+        :data:`_LATTICE`'s 0.25 rad, as one aligned triple's) over each family visit every
+        arc. The nearest are solved as the triples' (:meth:`_solve_landings`), and of those
+        the nearest :data:`_REDUCED_SLIDES` distinct ones slid along their curves, descended,
+        checked (``families``: (member (7,) within the limits, pairs [(a, b)], senses (7,))).
+        """
+        lo, hi = self.lower, self.upper
+        h = _LATTICE[0]
+        landed = []
+        for x, pairs, senses in families:
+            groups = [np.isin(np.arange(7), pair) for pair in pairs]
+            for z in pair_landings(search, x, pairs, senses, lo, hi, spacing=h):
+                landed.append((_dist(z, ref, w), z, groups, h))
+        solved = sorted(self._solve_landings(T, search, landed, ref, w), key=lambda c: c[0])
+        out: list[np.ndarray] = []
+        starts: list[np.ndarray] = []
+        for _d, p, F in solved:
+            if any(np.abs(p - o).max() <= 1e-6 for o in starts):
+                continue
+            starts.append(p)
+            p = slide(search, p, ref, wv, F, lo, hi, tol=0.1 * POSE_TOL)
+            p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
+            if self._passes(T, p[None])[0]:
+                out.append(p)
+            if len(starts) >= _REDUCED_SLIDES:
+                break
         return out
 
     def _reduced(
@@ -1569,11 +1612,23 @@ class NearIK:
         landed = []
         for x, A, sense in families:
             h = _LATTICE[int(A.sum()) - 3]
-            landed += [(_dist(z, ref, w), z, A, h) for z in landings(search, x, A, sense, lo, hi, spacing=h)]
+            landed += [
+                (_dist(z, ref, w), z, [A], h) for z in landings(search, x, A, sense, lo, hi, spacing=h)
+            ]
+        return self._solve_landings(T, search, landed, ref, w)
+
+    def _solve_landings(self, T: np.ndarray, search, landed: list, ref: np.ndarray, w) -> list:
+        """Return (distance, q, F) of the reduced solves from the nearest of ``landed`` (:meth:`_landed`).
+
+        ``landed``: (distance, z (7,), groups, h), groups the families' sets of aligned joints
+        (one set, or a pair per aligned pair: :meth:`_pair_landed`), F their union each without
+        the joint farthest from its bounds (:func:`split`).
+        """
+        lo, hi = self.lower, self.upper
         landed.sort(key=lambda c: c[0])
         solved: list = []
         starts: list[np.ndarray] = []
-        for d, z, A, h in landed:
+        for d, z, groups, h in landed:
             if len(starts) >= _LANDED_TRIED or len(solved) >= _LANDED:
                 break
             if solved and math.sqrt(d) > math.sqrt(solved[0][3]) + 2.0 * h:
@@ -1581,7 +1636,7 @@ class NearIK:
             if any(np.abs(z - o).max() <= h for o in starts):
                 continue
             starts.append(z)
-            F = split(A, z, lo, hi)
+            F = np.logical_or.reduce([split(A, z, lo, hi) for A in groups])
             p, err = reduced_solve(search, z, F, lo, hi, tol=0.1 * POSE_TOL)
             if _POLISHED_TOL < err <= _STALLED:  # stopped short (a singular root): undamped Gauss–Newton
                 p, err = self._polisher.finish(T, p)
