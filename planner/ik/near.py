@@ -1047,7 +1047,8 @@ class NearIK:
         NotConverged saying so; where some seed solved it, the numeric IK from q_ref competes
         on SRS arms (at aligned axes its local answer was nearer on 4 of 120 held-out poses).
         With θ2 or θ6 near 0 and the elbow bent, the pair families' members nearest q_ref
-        compete (:meth:`_pair_members`); the nearest three distinct answers, and the numeric
+        and the landings of a lattice over each pair family compete (:meth:`_pair_members`,
+        :meth:`_pair_landed`); the nearest three distinct answers, and the numeric
         IK's apart from them (it displaces none of the three), are each descended over flat
         solution sets (:meth:`_flattened`);
         the nearest is settled and moved across its tolerance band (:meth:`_banded`).
@@ -1405,7 +1406,8 @@ class NearIK:
         meets both ranges, the member's own split), seeds the reduced iteration
         (:func:`reduced_solve`, F = the pairs' first joints), slid along its curve
         (:func:`slide`), descended, checked.
-        At most :data:`_PAIR_SEEDS` distinct seeds, nearest ref first. Empty for other arms.
+        At most :data:`_PAIR_SEEDS` distinct seeds, nearest ref first; then the landings over
+        each distinct pair family (:meth:`_pair_landed`). Empty for other arms.
         """
         if self.structure != "srs":
             return []

@@ -198,7 +198,8 @@ def box_lm_step(J: np.ndarray, e: np.ndarray, lam: float, lb: np.ndarray, ub: np
     the rounds cycle to the end of their budget (a variable with lb = ub, which a held joint
     of :meth:`planner.ik.polish.Polisher.finish` is, released and blocked again at once: on
     NearIK's flat descents near half of the calls), and the δ the last round would leave is
-    returned at once: the same δ, bit for bit.
+    returned at once; a sub-problem met again (the same held set and held values) is not
+    solved again: the same δ, bit for bit.
     """
     n = J.shape[1]
     x = _damped_lstsq(J, e, lam)
@@ -209,6 +210,7 @@ def box_lm_step(J: np.ndarray, e: np.ndarray, lam: float, lb: np.ndarray, ub: np
     rounds = 4 * n + 4
     states: dict[bytes, int] = {}  # the state at each round's start → that round
     history: list[np.ndarray] = []  # δ at each round's start
+    solved: dict[bytes, np.ndarray] = {}  # the sub-problems' minimizers by (held set, δ held)
     for k in range(rounds):
         key = held.tobytes() + dq.tobytes()
         if key in states:  # periodic from there on: δ at the start of round `rounds`
@@ -217,10 +219,12 @@ def box_lm_step(J: np.ndarray, e: np.ndarray, lam: float, lb: np.ndarray, ub: np
         states[key] = k
         history.append(dq)
         free = ~held
-        r = e - J[:, held] @ dq[held]
         target = dq.copy()
         if free.any():
-            target[free] = _damped_lstsq(J[:, free], r, lam)
+            sub = held.tobytes() + dq[held].tobytes()
+            if sub not in solved:
+                solved[sub] = _damped_lstsq(J[:, free], e - J[:, held] @ dq[held], lam)
+            target[free] = solved[sub]
         p = target - dq
         t, block = 1.0, -1
         for i in np.flatnonzero(free):
