@@ -86,6 +86,7 @@ from planner.ik.aligned import (
     family_seeds,
     flips,
     landings,
+    pair_landings,
     reduced_solve,
     slide,
     split,
@@ -648,7 +649,7 @@ class NearIK:
                 out.append(p)
         return out
 
-    def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights) -> np.ndarray:
+    def _numeric(self, T: np.ndarray, q_ref: np.ndarray, weights, *, certify: bool = True) -> np.ndarray:
         """Return the numeric IK's answer from q_ref, polished and checked.
 
         The numeric IK at its default tol 1e-10, then, where that answer polishes onto no
@@ -661,14 +662,22 @@ class NearIK:
         q_ref). Where Newton's polish stalls on an answer (a singular root),
         :meth:`Polisher.finish` from it, and last from q_ref; NotConverged (saying why,
         :meth:`_not_converged`) when none passes the check or the numeric IK does not
-        converge. Its Unreachable (a proof) passes on.
+        converge. Its Unreachable (a proof) passes on; without ``certify`` it does not try the
+        proof (for a pose a solution of which is known, where the proof can only fail). The
+        retry never tries it: the proof depends on the pose alone, and the first attempt's
+        either failed or was not needed (its answer reached the pose to 1e-10).
         """
         from planner.ik.numeric import solve_numeric
 
         closest, failure = math.inf, None
-        for tol, restarts in ((_NUMERIC_TOL, 50), (POSE_TOL, 0)):  # (the second from q_ref only)
+        for tol, restarts, proof in (
+            (_NUMERIC_TOL, 50, certify),
+            (POSE_TOL, 0, False),
+        ):  # (the second from q_ref only)
             try:
-                q = solve_numeric(self.arm, T, q_ref, closed_form=False, tol=tol, restarts=restarts)
+                q = solve_numeric(
+                    self.arm, T, q_ref, closed_form=False, tol=tol, restarts=restarts, certify=proof
+                )
             except NotConverged as e:
                 failure = e
                 continue
@@ -1038,7 +1047,8 @@ class NearIK:
         NotConverged saying so; where some seed solved it, the numeric IK from q_ref competes
         on SRS arms (at aligned axes its local answer was nearer on 4 of 120 held-out poses).
         With θ2 or θ6 near 0 and the elbow bent, the pair families' members nearest q_ref
-        compete (:meth:`_pair_members`); the nearest three distinct answers, and the numeric
+        and the landings of a lattice over each pair family compete (:meth:`_pair_members`,
+        :meth:`_pair_landed`); the nearest three distinct answers, and the numeric
         IK's apart from them (it displaces none of the three), are each descended over flat
         solution sets (:meth:`_flattened`);
         the nearest is settled and moved across its tolerance band (:meth:`_banded`).
@@ -1169,8 +1179,8 @@ class NearIK:
         found = found or sheets or self._scattered(T, ref, w)  # the last seeds, dear: only where none passed
         numeric = None
         if found and self.structure == "srs":  # at aligned axes the numeric IK from ref competes
-            try:
-                numeric = self._numeric(T, ref, w)
+            try:  # (T has verified solutions: no proof of unreachability to try)
+                numeric = self._numeric(T, ref, w, certify=False)
             except (NotConverged, Unreachable):
                 pass
             else:
@@ -1396,7 +1406,8 @@ class NearIK:
         meets both ranges, the member's own split), seeds the reduced iteration
         (:func:`reduced_solve`, F = the pairs' first joints), slid along its curve
         (:func:`slide`), descended, checked.
-        At most :data:`_PAIR_SEEDS` distinct seeds, nearest ref first. Empty for other arms.
+        At most :data:`_PAIR_SEEDS` distinct seeds, nearest ref first; then the landings over
+        each distinct pair family (:meth:`_pair_landed`). Empty for other arms.
         """
         if self.structure != "srs":
             return []
@@ -1404,6 +1415,7 @@ class NearIK:
         wv = np.ones(7) if w is None else np.maximum(w, 1e-9 * max(float(w.max()), 1e-300))
         search = self._polisher._search(T)
         seeds: list[tuple[float, np.ndarray, np.ndarray]] = []
+        families: dict = {}  # the distinct pair families: key → (member, pairs, senses)
         for x in members:
             if aligned_sets(x, self._small):
                 continue  # the elbow stretched: the triples' families (_reduced)
@@ -1413,14 +1425,22 @@ class NearIK:
             omega = search.error_jacobian(np.clip(x, lo, hi))[1][3:]
             F = np.zeros(7, dtype=bool)
             y = np.clip(x, lo, hi)
+            senses = np.ones(7)
+            key: list = [tuple(pairs)]
             for a, b in pairs:
                 F[a] = True
                 sense = float(np.sign(omega[:, a] @ omega[:, b])) or 1.0
+                senses[b] = sense
                 total = float(x[a] + sense * x[b])
+                key.append(round(total % (2.0 * math.pi), 2))
                 ya = family_member(lo, hi, ref, wv, a, b, sense, total)
                 if not math.isnan(ya):  # (none within both ranges: x's own split, clipped)
                     y[a], y[b] = ya, family._into(sense * (total - ya), lo[b], hi[b])
             seeds.append((_dist(y, ref, w), y, F))
+            rest = ~np.isin(np.arange(7), [j for a, b in pairs for j in (a, (a + b) // 2, b)])
+            families.setdefault(
+                (*key, *np.round(np.clip(x, lo, hi)[rest], 1)), (np.clip(x, lo, hi), pairs, senses)
+            )
         seeds.sort(key=lambda c: c[0])
         out: list[np.ndarray] = []
         tried: list[np.ndarray] = []
@@ -1437,6 +1457,39 @@ class NearIK:
             p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
             if self._passes(T, p[None])[0]:
                 out.append(p)
+        return out + self._pair_landed(T, search, list(families.values()), ref, w, wv)
+
+    def _pair_landed(self, T: np.ndarray, search, families: list, ref: np.ndarray, w, wv) -> list[np.ndarray]:
+        """Return the solutions from the landings of the pair families (:func:`pair_landings`), slid.
+
+        The drawn and projected members of :meth:`_pair_members` can all lie in the basins
+        of farther arcs (held-out 515151 pose 70, 8 decimals, both pairs: 3.29376 from q_ref
+        where a random start's descents reach 3.27513): the landings of a lattice (spacing
+        :data:`_LATTICE`'s 0.25 rad, as one aligned triple's) over each family visit every
+        arc. The nearest are solved as the triples' (:meth:`_solve_landings`), and of those
+        the nearest :data:`_REDUCED_SLIDES` distinct ones slid along their curves, descended,
+        checked (``families``: (member (7,) within the limits, pairs [(a, b)], senses (7,))).
+        """
+        lo, hi = self.lower, self.upper
+        h = _LATTICE[0]
+        landed = []
+        for x, pairs, senses in families:
+            groups = [np.isin(np.arange(7), pair) for pair in pairs]
+            for z in pair_landings(search, x, pairs, senses, lo, hi, spacing=h):
+                landed.append((_dist(z, ref, w), z, groups, h))
+        solved = sorted(self._solve_landings(T, search, landed, ref, w), key=lambda c: c[0])
+        out: list[np.ndarray] = []
+        starts: list[np.ndarray] = []
+        for _d, p, F in solved:
+            if any(np.abs(p - o).max() <= 1e-6 for o in starts):
+                continue
+            starts.append(p)
+            p = slide(search, p, ref, wv, F, lo, hi, tol=0.1 * POSE_TOL)
+            p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
+            if self._passes(T, p[None])[0]:
+                out.append(p)
+            if len(starts) >= _REDUCED_SLIDES:
+                break
         return out
 
     def _reduced(
@@ -1561,11 +1614,23 @@ class NearIK:
         landed = []
         for x, A, sense in families:
             h = _LATTICE[int(A.sum()) - 3]
-            landed += [(_dist(z, ref, w), z, A, h) for z in landings(search, x, A, sense, lo, hi, spacing=h)]
+            landed += [
+                (_dist(z, ref, w), z, [A], h) for z in landings(search, x, A, sense, lo, hi, spacing=h)
+            ]
+        return self._solve_landings(T, search, landed, ref, w)
+
+    def _solve_landings(self, T: np.ndarray, search, landed: list, ref: np.ndarray, w) -> list:
+        """Return (distance, q, F) of the reduced solves from the nearest of ``landed`` (:meth:`_landed`).
+
+        ``landed``: (distance, z (7,), groups, h), groups the families' sets of aligned joints
+        (one set, or a pair per aligned pair: :meth:`_pair_landed`), F their union each without
+        the joint farthest from its bounds (:func:`split`).
+        """
+        lo, hi = self.lower, self.upper
         landed.sort(key=lambda c: c[0])
         solved: list = []
         starts: list[np.ndarray] = []
-        for d, z, A, h in landed:
+        for d, z, groups, h in landed:
             if len(starts) >= _LANDED_TRIED or len(solved) >= _LANDED:
                 break
             if solved and math.sqrt(d) > math.sqrt(solved[0][3]) + 2.0 * h:
@@ -1573,7 +1638,7 @@ class NearIK:
             if any(np.abs(z - o).max() <= h for o in starts):
                 continue
             starts.append(z)
-            F = split(A, z, lo, hi)
+            F = np.logical_or.reduce([split(A, z, lo, hi) for A in groups])
             p, err = reduced_solve(search, z, F, lo, hi, tol=0.1 * POSE_TOL)
             if _POLISHED_TOL < err <= _STALLED:  # stopped short (a singular root): undamped Gauss–Newton
                 p, err = self._polisher.finish(T, p)
@@ -1593,12 +1658,14 @@ class NearIK:
         ~1e-2 rad (held-out seed 404040 pose 42, 6 decimals: the 16 nearest landings all stopped
         4e-12 … 7e-8 short, the numeric IK from most of those stops reached the pose, the
         nearest 2.53 from q_ref, where nearest had answered 3.57). From p only (no
-        restarts: their answers are no finish of p, and where p's fails they cost ~50 starts).
+        restarts: their answers are no finish of p, and where p's fails they cost ~50 starts),
+        and without the numeric IK's proof of unreachability where it fails (the pose was
+        reached: the proof can only fail, ~0.4 s each, 5 of the 6 s of a slow call).
         """
         from planner.ik.numeric import solve_numeric
 
         try:
-            q = solve_numeric(self.arm, T, p, closed_form=False, tol=POSE_TOL, restarts=0)
+            q = solve_numeric(self.arm, T, p, closed_form=False, tol=POSE_TOL, restarts=0, certify=False)
         except (NotConverged, Unreachable):
             return p, err
         e = float(np.linalg.norm(search.error_jacobian(q)[0]))
