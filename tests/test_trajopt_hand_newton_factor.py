@@ -209,3 +209,32 @@ def test_the_working_set_grows_its_rows_as_bounds_join(monkeypatch):
     np.testing.assert_array_equal(grown.A[: grown.m], roomy.A[: roomy.m])
     np.testing.assert_array_equal(grown.XT[: grown.m], roomy.XT[: roomy.m])
     np.testing.assert_array_equal(grown.K, roomy.K)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.booleans(), st.integers(1, 6), st.booleans())
+def test_the_sparse_band_is_the_band_of_the_zero_padded_blocks(seed, end_free, count, signed_zeros):
+    """Spline.sparse_band of a few intervals' blocks is Spline.band of all N, zero elsewhere.
+
+    To the bit (also with −0 entries, which the full band sums as zeros), and the dense assembly's.
+    """
+    rng = np.random.default_rng(seed)
+    n, layout = 3, Layout(3, 10)
+    spline = Spline(layout, end_free=end_free)
+    N = layout.intervals
+    chosen = sorted(int(k) for k in rng.choice(N, size=min(count, N), replace=False))
+    blocks = {k: rng.normal(size=(4, n, 4, n)) for k in chosen}
+    if signed_zeros:
+        for block in blocks.values():
+            block[rng.random(block.shape) < 0.3] = -0.0
+    full = np.zeros((N, 4, n, 4, n))
+    for k, block in blocks.items():
+        full[k] = block
+    sparse = spline.sparse_band(blocks)
+    assert np.array_equal(sparse, spline.band(full))
+    assert not np.any(np.signbit(sparse) & (sparse == 0.0))  # no −0: the sums of the band
+    dense = _dense(spline, full)
+    size = spline.P * n
+    for d in range(4 * n):
+        idx = np.arange(size - d)
+        np.testing.assert_allclose(sparse[d, : size - d], dense[idx + d, idx], rtol=1e-12, atol=1e-12)

@@ -245,6 +245,8 @@ class Spline:
         self.E[rows[block >= 0], block[block >= 0]] = 1.0
         self.slots = self.slot_map(N, end_free)
         self._scatter = _band_scatter(N, n, end_free)
+        # where each interval's entries start in the scatter's (sorted) sources (sparse_band)
+        self._interval_starts = np.searchsorted(self._scatter[0], 16 * n * n * np.arange(N + 1))
         self._basis: dict[tuple[float, int], tuple[int, np.ndarray]] = {}  # basis() by (s, order)
 
     @staticmethod
@@ -315,6 +317,26 @@ class Spline:
         n = self.layout.n
         source, destination = self._scatter
         ab = np.bincount(destination, weights=blocks.ravel()[source], minlength=4 * n * self.P * n)
+        return ab.reshape(4 * n, self.P * n)
+
+    def sparse_band(self, blocks: dict[int, np.ndarray]) -> np.ndarray:
+        """Return :meth:`band` of interval blocks zero but on the intervals ``blocks`` {k: (4, n, 4, n)}.
+
+        The same values to the bit: :meth:`band`'s sums with the zero intervals' terms left out
+        (a sum from +0 never is −0, and ±0 added leaves it as it was), the others in its order.
+        For the rows' penalty AᵀA of :func:`_factor` (the rows on a few of the N intervals: a
+        zero array (N, 4, n, 4, n) and its whole band were built at every exact step).
+        """
+        n = self.layout.n
+        source, destination = self._scatter
+        starts, size = self._interval_starts, 16 * n * n
+        keys = sorted(blocks)
+        parts = [slice(starts[k], starts[k + 1]) for k in keys]
+        weights = np.concatenate(
+            [blocks[k].ravel()[source[part] - k * size] for k, part in zip(keys, parts, strict=True)]
+        )
+        index = np.concatenate([destination[part] for part in parts])
+        ab = np.bincount(index, weights=weights, minlength=4 * n * self.P * n)
         return ab.reshape(4 * n, self.P * n)
 
     def gather(self, window: np.ndarray, k: int, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -1218,10 +1240,12 @@ def _factor(
     instead of seven (each run's first step there, from the least-squares multipliers).
     """
     ab = spline.band(blocks)
-    penalty = np.zeros_like(blocks)
+    penalty: dict[int, np.ndarray] = {}  # the nonzero intervals of AᵀA's blocks
     for r in rows:
+        if r.k not in penalty:
+            penalty[r.k] = np.zeros(blocks.shape[1:])
         penalty[r.k] += np.einsum("rai,rbj->aibj", r.window, r.window)
-    ab_penalty = spline.band(penalty)
+    ab_penalty = spline.sparse_band(penalty)
     scale = float(np.max(np.abs(ab[0])))
     smallest = 1e-8 * scale / max(float(np.max(np.abs(ab_penalty[0]))), 1e-300)
     if probe:
