@@ -83,7 +83,7 @@ import weakref
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import LinAlgError, cholesky_banded, get_lapack_funcs
+from scipy.linalg import LinAlgError, get_lapack_funcs
 
 from planner._native import (
     UNUSED_DAYS,
@@ -178,11 +178,25 @@ _ROOM = 64
 #: LAPACK's LU factorization and solve (:class:`_Kkt`), as ``scipy.linalg.lu_factor`` and
 #: ``lu_solve`` call them.
 _GETRF, _GETRS = get_lapack_funcs(("getrf", "getrs"), (np.zeros(1),))
-#: LAPACK's banded Cholesky solve, as ``scipy.linalg.cho_solve_banded`` calls it (:func:`_solve`).
-(_PBTRS,) = get_lapack_funcs(("pbtrs",), (np.zeros(1),))
+#: LAPACK's banded Cholesky factorization and solve, as ``scipy.linalg.cholesky_banded`` and
+#: ``cho_solve_banded`` call them (:func:`_cholesky`, :func:`_solve`).
+_PBTRF, _PBTRS = get_lapack_funcs(("pbtrf", "pbtrs"), (np.zeros(1),))
 #: LAPACK's LU solve of a square system (the line search's corrections: the same values to the bit
 #: as ``numpy.linalg.solve`` on 3000 random systems of 3–60 rows, ~4 µs a call against ~7).
 (_GESV,) = get_lapack_funcs(("gesv",), (np.zeros(1),))
+
+
+def _cholesky(ab: np.ndarray) -> np.ndarray:
+    """Return the lower banded Cholesky factor of LAPACK's lower band ab (4n, P n), or raise LinAlgError.
+
+    LAPACK ``pbtrf`` as ``scipy.linalg.cholesky_banded(ab, lower=True, check_finite=False)``
+    calls it (the same factor), without its wrappers' checks and lookups (~15 µs a call, 1–4
+    calls a step).
+    """
+    factor, info = _PBTRF(ab, lower=1)
+    if info != 0:
+        raise LinAlgError(f"the banded matrix is not positive definite (pbtrf info {info})")
+    return factor
 
 
 def _solve(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -948,6 +962,9 @@ class _Problem:
         self._position_values = np.array([self.rows[r][1] for r in self.position_rows]).reshape(-1, 3)
         self._joint_values = np.array([self.rows[r][1] for r in self._joint_rows]).reshape(-1, n)
         self._scatters: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # _scatter() by intervals
+        self._free_indices: dict[bytes, dict[int, int]] = {}  # _free_index() by mask
+        # the position rows' multipliers in λ (3, M): column m those of the m-th position row
+        self._multiplier_index = self.offsets[self.position_rows][None, :] + np.arange(3)[:, None]
         self._bases: dict[
             bytes, tuple[np.ndarray, np.ndarray, np.ndarray]
         ] = {}  # _points()'s intervals and bases, by s
@@ -1145,7 +1162,7 @@ class _Problem:
         hand = Q[self.position_rows].T
         P_all, J_all, H_all = np.zeros(0), np.zeros(0), None
         if self.position_rows and lam is not None:
-            ell = np.column_stack([lam[self.offsets[r] : self.offsets[r] + 3] for r in self.position_rows])
+            ell = lam[self._multiplier_index]  # (3, M)
             P_all, J_all, H_all = self.point(hand, ell)
         elif self.position_rows:
             P_all, J_all = self.point_jacobian(hand)
@@ -1165,6 +1182,15 @@ class _Problem:
         J = J_all.reshape(-1, n, 3).transpose(0, 2, 1) if self.position_rows else None  # (M, 3, n)
         return out, (ks, bs, J, 0)
 
+    def _free_index(self, free) -> dict[int, int]:
+        """Return {via index: its column among the free times} of the mask ``free`` (m,) (kept by mask)."""
+        if free is None:
+            return {}
+        key = np.asarray(free, dtype=bool).tobytes()
+        if key not in self._free_indices:
+            self._free_indices[key] = {int(i): j for j, i in enumerate(np.nonzero(free)[0])}
+        return self._free_indices[key]
+
     def evaluate_rows(self, C, s, *, jacobian: bool = False, lam=None, blocks=None, free=None):
         """Return the rows' values at control points C and times s, with their derivatives on request.
 
@@ -1176,7 +1202,7 @@ class _Problem:
         """
         sp, n = self.spline, self.n
         out: list[_Rows] = []
-        free_index = {} if free is None else {int(i): j for j, i in enumerate(np.nonzero(free)[0])}
+        free_index = self._free_index(free)
         m_s = len(free_index)
         H_cs, H_ss = np.zeros((sp.P * n, m_s)), np.zeros((m_s, m_s))
         values = []
@@ -1249,16 +1275,16 @@ def _factor(
     scale = float(np.max(np.abs(ab[0])))
     smallest = 1e-8 * scale / max(float(np.max(np.abs(ab_penalty[0]))), 1e-300)
     if probe:
-        cholesky_banded(ab + smallest * 100.0**5 * ab_penalty, lower=True, check_finite=False)
+        _cholesky(ab + smallest * 100.0**5 * ab_penalty)
     ladder = [(rho or smallest) * 100.0**j for j in range(6)]
     first = 0.0 if rho == 0.0 else ladder.pop(0)  # the last step's ρ (or none) first
     with contextlib.suppress(LinAlgError):
-        return cholesky_banded(ab + first * ab_penalty, lower=True, check_finite=False), first
+        return _cholesky(ab + first * ab_penalty), first
     if not probe:  # the largest next (the probe's ρ where ρ was 0): its failure raises
-        cholesky_banded(ab + ladder[-1] * ab_penalty, lower=True, check_finite=False)
+        _cholesky(ab + ladder[-1] * ab_penalty)
     for value in ladder:
         with contextlib.suppress(LinAlgError):
-            return cholesky_banded(ab + value * ab_penalty, lower=True, check_finite=False), value
+            return _cholesky(ab + value * ab_penalty), value
     raise LinAlgError("the Hessian is indefinite on the rows' null space")
 
 
@@ -1418,9 +1444,7 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
             # on the benchmark's hand-position cases at w = 1e-4 (seeds 0–5; one more on seed 3)
             # (every _EXACT_RETRY-th Gauss–Newton step tries it again all the same)
             g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, free=free)
-            factor = cholesky_banded(
-                spline.band(pb.gauss_newton_blocks(Y, damping=damping)), lower=True, check_finite=False
-            )
+            factor = _cholesky(spline.band(pb.gauss_newton_blocks(Y, damping=damping)))
             rho, exact, hessian = 0.0, False, None
         else:
             blocks = pb.hessian_blocks(Y)
@@ -1512,9 +1536,7 @@ def _hand_path_start(pb: _Problem, C: np.ndarray, s: np.ndarray) -> np.ndarray |
         return None
     start = sp.control_points(sp.variables(Q), pb.q0, pb.q_end)
     try:
-        metric = cholesky_banded(
-            sp.band(pb.gauss_newton_blocks(sp.pieces(start))), lower=True, check_finite=False
-        )
+        metric = _cholesky(sp.band(pb.gauss_newton_blocks(sp.pieces(start))))
         for _ in range(_PROJECTIONS):
             g, rows, _ = pb.evaluate_rows(start, s, jacobian=True)
             if float(np.max(np.abs(g), initial=0.0)) <= _PROJECTED:
@@ -1610,8 +1632,8 @@ def _gauss_newton_factor(
     gauss_newton = pb.gauss_newton_blocks(Y, damping=damping)
     with contextlib.suppress(LinAlgError):
         ab = pb.spline.band(0.25 * blocks + 0.75 * gauss_newton)
-        return cholesky_banded(ab, lower=True, check_finite=False)
-    return cholesky_banded(pb.spline.band(gauss_newton), lower=True, check_finite=False)
+        return _cholesky(ab)
+    return _cholesky(pb.spline.band(gauss_newton))
 
 
 def _wrong_sign(pb: _Problem, lam: np.ndarray, grad: np.ndarray) -> int | None:
@@ -1983,8 +2005,15 @@ class _WorkingSet:
         row, m = self.m_via + i, self.m
         self.A[row : m - 1], self.XT[row : m - 1] = self.A[row + 1 : m], self.XT[row + 1 : m]
         self.m = m - 1
-        keep = np.delete(np.arange(self.K.shape[0]), self.m_s + row)
-        self.K = self.K[np.ix_(keep, keep)]
+        old, r = self.K, self.m_s + row  # K without row and column r: its four blocks around them
+        K = np.empty((old.shape[0] - 1, old.shape[1] - 1))
+        K[:r, :r], K[:r, r:], K[r:, :r], K[r:, r:] = (
+            old[:r, :r],
+            old[:r, r + 1 :],
+            old[r + 1 :, :r],
+            old[r + 1 :, r + 1 :],
+        )
+        self.K = K
 
     def clear(self) -> None:
         """Empty the active set: the via rows alone."""
