@@ -961,7 +961,7 @@ class _Problem:
         )
         self._position_values = np.array([self.rows[r][1] for r in self.position_rows]).reshape(-1, 3)
         self._joint_values = np.array([self.rows[r][1] for r in self._joint_rows]).reshape(-1, n)
-        self._scatters: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # _scatter() by intervals
+        self._scatters: dict[bytes, tuple[np.ndarray, np.ndarray, bool]] = {}  # _scatter() by intervals
         self._free_indices: dict[bytes, dict[int, int]] = {}  # _free_index() by mask
         # the position rows' multipliers in λ (3, M): column m those of the m-th position row
         self._multiplier_index = self.offsets[self.position_rows][None, :] + np.arange(3)[:, None]
@@ -1090,21 +1090,25 @@ class _Problem:
             values.append((J[:, :, None, :] * bs[self.position_rows][:, None, :, None]).ravel())
         if self._joint_rows:
             values.append(np.repeat(bs[self._joint_rows][:, None, :], n, axis=1).ravel())
-        index, used = self._scatter(ks)
-        A = np.empty((self.size + held, sp.P * n))
-        A[: self.size] = np.bincount(
-            index, weights=np.concatenate(values)[used], minlength=self.size * sp.P * n
-        ).reshape(self.size, sp.P * n)
+        index, used, unique = self._scatter(ks)
+        weights = (values[0] if len(values) == 1 else np.concatenate(values))[used]
+        A = np.zeros((self.size + held, sp.P * n))
+        flat = A[: self.size].reshape(-1)  # a view
+        if unique:  # bincount's sums of one term: 0 + w (−0 made +0, else w)
+            flat[index] = weights + 0.0
+        else:  # repeated blocks (a free end): in order from 0, as bincount sums them
+            np.add.at(flat, index, weights)
         if held:
             assert self.bounds is not None and len(self.bounds.active) == held  # the values' set
             A[self.size :] = self.bounds.jacobian_rows()
         return A
 
-    def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return (flat indices into the rows' Jacobian (m, P n), mask of the entries on variables) at ks.
+    def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Return (flat indices into the rows' Jacobian (m, P n), mask of the entries on variables, unique).
 
         The entries in :meth:`stacked_rows`' order: the position groups' (group, row, a, joint),
-        then the joint groups' (group, joint, a) (their D = I: the diagonal alone). Kept by ks.
+        then the joint groups' (group, joint, a) (their D = I: the diagonal alone). ``unique``:
+        no index repeats (else a free end's repeated blocks sum). Kept by ks.
         """
         key = ks.tobytes()
         if key not in self._scatters:
@@ -1124,7 +1128,8 @@ class _Problem:
                 parts.append((index, np.broadcast_to(blocks >= 0, index.shape)))
             index = np.concatenate([i.ravel() for i, _ in parts])
             used = np.concatenate([u.ravel() for _, u in parts])
-            self._scatters[key] = index[used], used
+            index = index[used]
+            self._scatters[key] = index, used, bool(np.unique(index).size == index.size)
         return self._scatters[key]
 
     def _points(self, C: np.ndarray, s: np.ndarray) -> tuple:
@@ -1845,9 +1850,9 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
             g_try, state = pb.stacked_values(C_try, s_try)  # the Jacobian below, where a correction follows
             carried = g_try.size - m - (0 if working is None else len(working))  # rows of bounds held here
-            off = float(
-                np.max(np.abs(np.concatenate([g_try[:m], g_try[g_try.size - carried :]])), initial=0.0)
-            )
+            off = float(np.max(np.abs(g_try[:m]), initial=0.0))
+            if carried:
+                off = float(np.maximum(off, np.max(np.abs(g_try[g_try.size - carried :]))))
             if since == _STALLED and off > max(first / 2, _DIVERGED):  # not converging: a shorter step
                 break
             first, since = min(first, off), since + 1
@@ -1865,9 +1870,9 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
                     if merit <= merit_0 + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
                         return C_try, s_try, alpha
                     break
-            target = np.concatenate(
-                [g_try[:m], g_try[m : m + held] - (1.0 - alpha) * r_b, g_try[g_try.size - carried :]]
-            )
+            target = g_try.copy()  # the working bounds' rows brought to (1 − α) r_b, the others to 0
+            if held:
+                target[m : m + held] -= (1.0 - alpha) * r_b
             A_try = pb.stacked_jacobian(state)
             _, _, correction, info = _GESV(A_try @ X, target)
             if info != 0:  # dependent rows at the trial point: a shorter step
