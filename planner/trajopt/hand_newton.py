@@ -95,6 +95,8 @@ from planner._native import (
     store_checked,
 )
 from planner._threads import one_blas_thread
+from planner.trajopt.band_solve import band_solve
+from planner.trajopt.band_solve import compiled as compiled_band_solve
 from planner.trajopt.transcription import Layout
 from planner.trajopt.via import MIN_GAP, Via, locate, weights
 
@@ -178,9 +180,8 @@ _ROOM = 64
 #: LAPACK's LU factorization and solve (:class:`_Kkt`), as ``scipy.linalg.lu_factor`` and
 #: ``lu_solve`` call them.
 _GETRF, _GETRS = get_lapack_funcs(("getrf", "getrs"), (np.zeros(1),))
-#: LAPACK's banded Cholesky factorization and solve, as ``scipy.linalg.cholesky_banded`` and
-#: ``cho_solve_banded`` call them (:func:`_cholesky`, :func:`_solve`).
-_PBTRF, _PBTRS = get_lapack_funcs(("pbtrf", "pbtrs"), (np.zeros(1),))
+#: LAPACK's banded Cholesky factorization, as ``scipy.linalg.cholesky_banded`` calls it (:func:`_cholesky`).
+(_PBTRF,) = get_lapack_funcs(("pbtrf",), (np.zeros(1),))
 #: LAPACK's LU solve of a square system (the line search's corrections: the same values to the bit
 #: as ``numpy.linalg.solve`` on 3000 random systems of 3–60 rows, ~4 µs a call against ~7).
 (_GESV,) = get_lapack_funcs(("gesv",), (np.zeros(1),))
@@ -202,10 +203,11 @@ def _cholesky(ab: np.ndarray) -> np.ndarray:
 def _solve(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Return H⁻¹b (b (P n,) or (P n, r)) from H's lower banded Cholesky factor (:func:`_factor`).
 
-    LAPACK ``pbtrs`` as ``cho_solve_banded(..., check_finite=False)`` calls it, without its
-    wrappers' checks (~10 µs a call, ~10–20 calls a step).
+    All columns at once (:func:`planner.trajopt.band_solve.band_solve`: LAPACK ``pbtrs``'s
+    solves column by column, ~30 µs a column for ARMAR at 50 knots, 20–40 columns a step,
+    reordered; the same answer to rounding): 25 columns in ~180 µs against ~760.
     """
-    return _PBTRS(factor, b, lower=1)[0]
+    return band_solve(factor, b, lib=compiled_band_solve())
 
 
 def _b_matrix(h: float) -> np.ndarray:

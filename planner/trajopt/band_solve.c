@@ -1,0 +1,39 @@
+/* Solves with a banded Cholesky factor for planner.trajopt.band_solve (see its docstring).
+ *
+ * x (n, r), row-major, is overwritten by (L Lᵀ)⁻¹ x, L lower banded with kd subdiagonals in
+ * LAPACK's band storage as pbtrf returns it (column-major (kd + 1, n): L[i + d, i] =
+ * ab[d + i (kd + 1)]). Both passes column by column (axpy form): L y = x, then Lᵀ z = y from
+ * the last row up; every element of x sees the same IEEE operations, in the same order, as
+ * band_solve.band_solve_numpy's (compiled without fused multiply-add). */
+
+void band_solve(int n, int kd, const double *ab, int r, double *x)
+{
+    int i, d, c;
+    for (i = 0; i < n; i++) { /* L y = x: y_i = x_i / L_ii, then x_{i+d} -= L_{i+d,i} y_i */
+        const double *col = ab + (long)i * (kd + 1);
+        double *restrict xi = x + (long)i * r; /* rows i and i + d, d ≥ 1: apart */
+        int len = n - 1 - i < kd ? n - 1 - i : kd;
+        double pivot = col[0];
+        for (c = 0; c < r; c++)
+            xi[c] /= pivot;
+        for (d = 1; d <= len; d++) {
+            double l = col[d];
+            double *restrict xd = xi + (long)d * r;
+            for (c = 0; c < r; c++)
+                xd[c] -= l * xi[c];
+        }
+    }
+    for (i = n - 1; i >= 0; i--) { /* Lᵀ z = y: z_i = y_i / L_ii, then y_{i-d} -= L_{i,i-d} z_i */
+        double *restrict xi = x + (long)i * r;
+        int len = i < kd ? i : kd;
+        double pivot = ab[(long)i * (kd + 1)];
+        for (c = 0; c < r; c++)
+            xi[c] /= pivot;
+        for (d = 1; d <= len; d++) {
+            double l = ab[d + (long)(i - d) * (kd + 1)];
+            double *restrict xd = xi - (long)d * r;
+            for (c = 0; c < r; c++)
+                xd[c] -= l * xi[c];
+        }
+    }
+}
