@@ -6,9 +6,35 @@
  * the last row up; every element of x sees the same IEEE operations, in the same order, as
  * band_solve.band_solve_numpy's (compiled without fused multiply-add). */
 
+/* One column (r = 1): the same operations in the same order, the forward updates one vector
+ * over d (the factor's column and x are contiguous there). */
+static void band_solve_1(int n, int kd, const double *ab, double *restrict x)
+{
+    int i, d;
+    for (i = 0; i < n; i++) {
+        const double *restrict col = ab + (long)i * (kd + 1);
+        int len = n - 1 - i < kd ? n - 1 - i : kd;
+        double xi = x[i] / col[0];
+        x[i] = xi;
+        for (d = 1; d <= len; d++)
+            x[i + d] -= col[d] * xi;
+    }
+    for (i = n - 1; i >= 0; i--) {
+        int len = i < kd ? i : kd;
+        double xi = x[i] / ab[(long)i * (kd + 1)];
+        x[i] = xi;
+        for (d = 1; d <= len; d++)
+            x[i - d] -= ab[d + (long)(i - d) * (kd + 1)] * xi;
+    }
+}
+
 void band_solve(int n, int kd, const double *ab, int r, double *x)
 {
     int i, d, c;
+    if (r == 1) {
+        band_solve_1(n, kd, ab, x);
+        return;
+    }
     for (i = 0; i < n; i++) { /* L y = x: y_i = x_i / L_ii, then x_{i+d} -= L_{i+d,i} y_i */
         const double *col = ab + (long)i * (kd + 1);
         double *restrict xi = x + (long)i * r; /* rows i and i + d, d ≥ 1: apart */
