@@ -72,3 +72,23 @@ def test_stacked_rows_are_the_rows_and_their_jacobian(arm, seed, end_free):
         minus = pb.stacked_rows(sp.control_points(c - eps * d, Q0, pb.q_end), s)[0]
         fd = (plus - minus) / (2 * eps)
         assert np.allclose(A @ d.ravel(), fd, rtol=1e-6, atol=1e-7 * max(1.0, float(np.max(np.abs(fd)))))
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(st.floats(-0.05, 1.05), max_size=6),
+    st.sampled_from([None, 0.999999, 1.0, 1.000001]),
+    st.booleans(),
+)
+def test_ordered_is_the_gaps_of_zero_the_times_and_one(times, near, nan):
+    """hand_newton._ordered against np.diff of (0, s, 1) ≥ MIN_GAP, at gaps of MIN_GAP (±1e-6) and NaN."""
+    from planner.trajopt.hand_newton import _ordered
+    from planner.trajopt.via import MIN_GAP
+
+    s = np.sort(np.array(times, dtype=float))
+    if near is not None and s.size > 1:
+        s[1] = s[0] + near * MIN_GAP
+    if nan and s.size:
+        s[-1] = np.nan
+    gaps = np.diff(np.concatenate([[0.0], s, [1.0]]))
+    assert _ordered(s) == bool(np.all(gaps >= MIN_GAP))

@@ -2037,9 +2037,17 @@ class _WorkingSet:
 
 
 def _ordered(s: np.ndarray) -> bool:
-    """Whether the normalized times keep :data:`~planner.trajopt.via.MIN_GAP` from each other and the ends."""
-    gaps = np.diff(np.concatenate([[0.0], s, [1.0]]))
-    return bool(np.all(gaps >= MIN_GAP))
+    """Whether the normalized times keep :data:`~planner.trajopt.via.MIN_GAP` from each other and the ends.
+
+    The gaps as ``np.diff`` of (0, s, 1) computes them, in Python (a few times: ~1 µs against ~6
+    with the arrays); a NaN gap is not ordered.
+    """
+    previous = 0.0
+    for time_ in (*s.tolist(), 1.0):
+        if not time_ - previous >= MIN_GAP:
+            return False
+        previous = time_
+    return True
 
 
 def _time_columns(rows, free_idx, pb) -> np.ndarray:
