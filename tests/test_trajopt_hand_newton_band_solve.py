@@ -99,3 +99,16 @@ def test_without_the_kernel_the_solve_is_lapacks():
     factor = _PBTRF(ab, lower=1)[0]
     for b in (rng.normal(size=60), rng.normal(size=(60, 9))):
         assert np.array_equal(bs.band_solve(factor, b, lib=None), _PBTRS(factor, b, lower=1)[0])
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(2, 40))
+def test_each_column_is_solved_alone(lib, seed, columns):
+    """One solve's columns are, to the bit, those of solving each alone (the working set relies on it)."""
+    rng = np.random.default_rng(seed)
+    _, ab = _banded(rng, 50, 9, 2.0)
+    factor = _PBTRF(ab, lower=1)[0]
+    b = rng.normal(size=(50, columns))
+    together = bs.band_solve(factor, b, lib=lib)
+    for c in range(columns):
+        assert np.array_equal(together[:, c], bs.band_solve(factor, b[:, c], lib=lib))

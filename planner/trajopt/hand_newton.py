@@ -1968,7 +1968,7 @@ class _WorkingSet:
         if solved is None:
             both = _solve(factor, np.column_stack([A_via.T, self.H_cs, *columns]))
             solved, Xb = (both[:, : self.m_via], both[:, self.m_via : m_vs]), both[:, m_vs:]
-        else:  # (LAPACK's pbtrs solves each column alone: the same bits as one solve of them all)
+        else:  # (_solve treats each column alone: the same bits as one solve of them all)
             Xb = _solve(factor, np.column_stack(columns)) if columns else np.zeros((width, 0))
         X, self.Xs = solved
         self._solved = {key: Xb[:, i] for i, key in enumerate(held)}
