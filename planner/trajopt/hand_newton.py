@@ -1738,8 +1738,9 @@ def _qp_step(
         # the working bounds' multipliers (side × λ ≥ 0) along t: the first to reach 0 leaves
         signs = np.array([sd for _, _, sd in bounds.active])
         u, du = signs * lam[m_via:], signs * r[m_via:]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratios = np.where(du < 0.0, np.maximum(u, 0.0) / -du, np.inf)
+        ratios = np.full(du.shape, np.inf)  # max(u, 0) / −du where du < 0 (no np.errstate: ~5 µs)
+        falling = du < 0.0
+        ratios[falling] = np.maximum(u[falling], 0.0) / -du[falling]
         leaving = int(np.argmin(ratios)) if ratios.size else -1
         t_dual = float(ratios[leaving]) if ratios.size else np.inf
         # a bound dependent on the working set does not move along z: no primal step
