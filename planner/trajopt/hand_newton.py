@@ -712,6 +712,7 @@ class _Bounds:
         if spline.end_free:  # the last interval's P1 = P2 = q_N = q_end, the same bounds: the knot's row
             self.movable[3 * N - 2 : 3 * N] = False
         self.active: list[tuple[int, int, int]] = []
+        self._movable_mask = np.broadcast_to(self.movable[:, None], lo.shape).copy()  # unheld()'s start
         # every point's coefficients (3N + 1, P) on the variable blocks (the same for every joint)
         self.coefficient_matrix = np.zeros((self.k.size, self.P))
         for a in range(4):
@@ -810,7 +811,7 @@ class _Bounds:
 
     def unheld(self) -> np.ndarray:
         """Return the mask (3N + 1, n) of the movable points the active set does not hold."""
-        mask = np.broadcast_to(self.movable[:, None], self.lo.shape).copy()
+        mask = self._movable_mask.copy()
         if self.active:
             points, joints, _ = zip(*self.active, strict=True)
             mask[list(points), list(joints)] = False
@@ -899,7 +900,7 @@ class _Bounds:
         """
         V = self.values(C)
         excess = np.maximum(V - self.hi, self.lo - V)
-        if float(np.max(excess)) <= _BEYOND:  # no point beyond (held or not): nothing to add
+        if float(excess.max()) <= _BEYOND:  # no point beyond (held or not): nothing to add
             return False
         candidates = np.where(self.unheld(), excess, -np.inf)
         added = False
@@ -1410,7 +1411,7 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
             lam = -np.linalg.lstsq(np.hstack([A, A_s]).T, np.r_[grad, np.zeros(m_s)], rcond=None)[0]
             residual = float(np.max(np.abs(np.r_[grad + A.T @ lam, A_s.T @ lam])))
             residual /= max(1.0, float(np.max(np.abs(grad))))
-            viol = float(np.max(np.abs(g), initial=0.0))
+            viol = float(np.abs(g).max(initial=0.0))
             wrong = _wrong_sign(pb, lam, grad)
             if last <= FINAL_STEP and residual <= KKT_TOL and viol <= ROW_TOL and wrong is not None:
                 # stationary on the active set, a bound pulling the wrong way: release it
@@ -1496,7 +1497,7 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
                 damping = max(_DAMPING, _DAMPING_RATE * damping)
             elif alpha >= 0.5:
                 damping = damping / _DAMPING_RATE if damping / _DAMPING_RATE >= _DAMPING else 0.0
-        step = max(float(np.max(np.abs(d_c))), float(np.max(np.abs(d_s), initial=0.0)))
+        step = max(float(np.abs(d_c).max()), float(np.abs(d_s).max(initial=0.0)))
         # a chord step that shrank the step less than tenfold: the next takes a new Hessian (the
         # benchmark's free-time case at w = 1e-4, seed 5: chord steps halving, past MAX_ITER)
         chord_ok = not chord or step <= 0.1 * last
@@ -1546,7 +1547,7 @@ def _hand_path_start(pb: _Problem, C: np.ndarray, s: np.ndarray) -> np.ndarray |
         metric = _cholesky(sp.band(pb.gauss_newton_blocks(sp.pieces(start))))
         for _ in range(_PROJECTIONS):
             g, rows, _ = pb.evaluate_rows(start, s, jacobian=True)
-            if float(np.max(np.abs(g), initial=0.0)) <= _PROJECTED:
+            if float(np.abs(g).max(initial=0.0)) <= _PROJECTED:
                 return start
             A = np.vstack([r.A for r in rows])
             X = _solve(metric, A.T)
@@ -1607,7 +1608,7 @@ def _nearest_ik(pb: _Problem, D: np.ndarray, R: np.ndarray, iterations: int = 8)
         P, J = fk(Q.T)
         P = P.reshape(points, 3)
         error = D - P
-        if float(np.max(np.abs(error))) <= 1e-10:
+        if float(np.abs(error).max()) <= 1e-10:
             return Q
         J = J.reshape(points, pb.n, 3).transpose(0, 2, 1)
         rhs = error - np.einsum("kij,kj->ki", J, R - Q)
@@ -1853,9 +1854,9 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
             g_try, state = pb.stacked_values(C_try, s_try)  # the Jacobian below, where a correction follows
             carried = g_try.size - m - (0 if working is None else len(working))  # rows of bounds held here
-            off = float(np.max(np.abs(g_try[:m]), initial=0.0))
+            off = float(np.abs(g_try[:m]).max(initial=0.0))  # (the method: no np.max wrapper)
             if carried:
-                off = float(np.maximum(off, np.max(np.abs(g_try[g_try.size - carried :]))))
+                off = float(np.maximum(off, np.abs(g_try[g_try.size - carried :]).max()))
             if since == _STALLED and off > max(first / 2, _DIVERGED):  # not converging: a shorter step
                 break
             first, since = min(first, off), since + 1
