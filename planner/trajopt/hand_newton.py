@@ -712,7 +712,7 @@ class _Bounds:
         if spline.end_free:  # the last interval's P1 = P2 = q_N = q_end, the same bounds: the knot's row
             self.movable[3 * N - 2 : 3 * N] = False
         self.active: list[tuple[int, int, int]] = []
-        self._movable_mask = np.broadcast_to(self.movable[:, None], lo.shape).copy()  # unheld()'s start
+        self._movable_mask = np.zeros((0, 0), dtype=bool)  # unheld()'s start, the movable points (3N + 1, n)
         # every point's coefficients (3N + 1, P) on the variable blocks (the same for every joint)
         self.coefficient_matrix = np.zeros((self.k.size, self.P))
         for a in range(4):
@@ -811,6 +811,8 @@ class _Bounds:
 
     def unheld(self) -> np.ndarray:
         """Return the mask (3N + 1, n) of the movable points the active set does not hold."""
+        if self._movable_mask.shape != self.lo.shape:  # (bounds set after construction)
+            self._movable_mask = np.broadcast_to(self.movable[:, None], self.lo.shape).copy()
         mask = self._movable_mask.copy()
         if self.active:
             points, joints, _ = zip(*self.active, strict=True)
