@@ -83,7 +83,7 @@ import weakref
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import LinAlgError, cholesky_banded, get_lapack_funcs
+from scipy.linalg import LinAlgError, get_lapack_funcs
 
 from planner._native import (
     UNUSED_DAYS,
@@ -95,6 +95,8 @@ from planner._native import (
     store_checked,
 )
 from planner._threads import one_blas_thread
+from planner.trajopt.band_solve import band_solve
+from planner.trajopt.band_solve import compiled as compiled_band_solve
 from planner.trajopt.transcription import Layout
 from planner.trajopt.via import MIN_GAP, Via, locate, weights
 
@@ -178,20 +180,34 @@ _ROOM = 64
 #: LAPACK's LU factorization and solve (:class:`_Kkt`), as ``scipy.linalg.lu_factor`` and
 #: ``lu_solve`` call them.
 _GETRF, _GETRS = get_lapack_funcs(("getrf", "getrs"), (np.zeros(1),))
-#: LAPACK's banded Cholesky solve, as ``scipy.linalg.cho_solve_banded`` calls it (:func:`_solve`).
-(_PBTRS,) = get_lapack_funcs(("pbtrs",), (np.zeros(1),))
+#: LAPACK's banded Cholesky factorization, as ``scipy.linalg.cholesky_banded`` calls it (:func:`_cholesky`).
+(_PBTRF,) = get_lapack_funcs(("pbtrf",), (np.zeros(1),))
 #: LAPACK's LU solve of a square system (the line search's corrections: the same values to the bit
 #: as ``numpy.linalg.solve`` on 3000 random systems of 3–60 rows, ~4 µs a call against ~7).
 (_GESV,) = get_lapack_funcs(("gesv",), (np.zeros(1),))
 
 
+def _cholesky(ab: np.ndarray) -> np.ndarray:
+    """Return the lower banded Cholesky factor of LAPACK's lower band ab (4n, P n), or raise LinAlgError.
+
+    LAPACK ``pbtrf`` as ``scipy.linalg.cholesky_banded(ab, lower=True, check_finite=False)``
+    calls it (the same factor), without its wrappers' checks and lookups (~15 µs a call, 1–4
+    calls a step).
+    """
+    factor, info = _PBTRF(ab, lower=1)
+    if info != 0:
+        raise LinAlgError(f"the banded matrix is not positive definite (pbtrf info {info})")
+    return factor
+
+
 def _solve(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Return H⁻¹b (b (P n,) or (P n, r)) from H's lower banded Cholesky factor (:func:`_factor`).
 
-    LAPACK ``pbtrs`` as ``cho_solve_banded(..., check_finite=False)`` calls it, without its
-    wrappers' checks (~10 µs a call, ~10–20 calls a step).
+    All columns at once (:func:`planner.trajopt.band_solve.band_solve`: LAPACK ``pbtrs``'s
+    solves column by column, ~30 µs a column for ARMAR at 50 knots, 20–40 columns a step,
+    reordered; the same answer to rounding): 25 columns in ~180 µs against ~760.
     """
-    return _PBTRS(factor, b, lower=1)[0]
+    return band_solve(factor, b, lib=compiled_band_solve())
 
 
 def _b_matrix(h: float) -> np.ndarray:
@@ -245,6 +261,8 @@ class Spline:
         self.E[rows[block >= 0], block[block >= 0]] = 1.0
         self.slots = self.slot_map(N, end_free)
         self._scatter = _band_scatter(N, n, end_free)
+        # where each interval's entries start in the scatter's (sorted) sources (sparse_band)
+        self._interval_starts = np.searchsorted(self._scatter[0], 16 * n * n * np.arange(N + 1))
         self._basis: dict[tuple[float, int], tuple[int, np.ndarray]] = {}  # basis() by (s, order)
 
     @staticmethod
@@ -315,6 +333,26 @@ class Spline:
         n = self.layout.n
         source, destination = self._scatter
         ab = np.bincount(destination, weights=blocks.ravel()[source], minlength=4 * n * self.P * n)
+        return ab.reshape(4 * n, self.P * n)
+
+    def sparse_band(self, blocks: dict[int, np.ndarray]) -> np.ndarray:
+        """Return :meth:`band` of interval blocks zero but on the intervals ``blocks`` {k: (4, n, 4, n)}.
+
+        The same values to the bit: :meth:`band`'s sums with the zero intervals' terms left out
+        (a sum from +0 never is −0, and ±0 added leaves it as it was), the others in its order.
+        For the rows' penalty AᵀA of :func:`_factor` (the rows on a few of the N intervals: a
+        zero array (N, 4, n, 4, n) and its whole band were built at every exact step).
+        """
+        n = self.layout.n
+        source, destination = self._scatter
+        starts, size = self._interval_starts, 16 * n * n
+        keys = sorted(blocks)
+        parts = [slice(starts[k], starts[k + 1]) for k in keys]
+        weights = np.concatenate(
+            [blocks[k].ravel()[source[part] - k * size] for k, part in zip(keys, parts, strict=True)]
+        )
+        index = np.concatenate([destination[part] for part in parts])
+        ab = np.bincount(index, weights=weights, minlength=4 * n * self.P * n)
         return ab.reshape(4 * n, self.P * n)
 
     def gather(self, window: np.ndarray, k: int, *, out: np.ndarray | None = None) -> np.ndarray:
@@ -674,6 +712,7 @@ class _Bounds:
         if spline.end_free:  # the last interval's P1 = P2 = q_N = q_end, the same bounds: the knot's row
             self.movable[3 * N - 2 : 3 * N] = False
         self.active: list[tuple[int, int, int]] = []
+        self._movable_mask = np.zeros((0, 0), dtype=bool)  # unheld()'s start, the movable points (3N + 1, n)
         # every point's coefficients (3N + 1, P) on the variable blocks (the same for every joint)
         self.coefficient_matrix = np.zeros((self.k.size, self.P))
         for a in range(4):
@@ -772,7 +811,9 @@ class _Bounds:
 
     def unheld(self) -> np.ndarray:
         """Return the mask (3N + 1, n) of the movable points the active set does not hold."""
-        mask = np.broadcast_to(self.movable[:, None], self.lo.shape).copy()
+        if self._movable_mask.shape != self.lo.shape:  # (bounds set after construction)
+            self._movable_mask = np.broadcast_to(self.movable[:, None], self.lo.shape).copy()
+        mask = self._movable_mask.copy()
         if self.active:
             points, joints, _ = zip(*self.active, strict=True)
             mask[list(points), list(joints)] = False
@@ -861,7 +902,7 @@ class _Bounds:
         """
         V = self.values(C)
         excess = np.maximum(V - self.hi, self.lo - V)
-        if float(np.max(excess)) <= _BEYOND:  # no point beyond (held or not): nothing to add
+        if float(excess.max()) <= _BEYOND:  # no point beyond (held or not): nothing to add
             return False
         candidates = np.where(self.unheld(), excess, -np.inf)
         added = False
@@ -925,7 +966,10 @@ class _Problem:
         )
         self._position_values = np.array([self.rows[r][1] for r in self.position_rows]).reshape(-1, 3)
         self._joint_values = np.array([self.rows[r][1] for r in self._joint_rows]).reshape(-1, n)
-        self._scatters: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # _scatter() by intervals
+        self._scatters: dict[bytes, tuple[np.ndarray, np.ndarray, bool]] = {}  # _scatter() by intervals
+        self._free_indices: dict[bytes, dict[int, int]] = {}  # _free_index() by mask
+        # the position rows' multipliers in λ (3, M): column m those of the m-th position row
+        self._multiplier_index = self.offsets[self.position_rows][None, :] + np.arange(3)[:, None]
         self._bases: dict[
             bytes, tuple[np.ndarray, np.ndarray, np.ndarray]
         ] = {}  # _points()'s intervals and bases, by s
@@ -1051,21 +1095,25 @@ class _Problem:
             values.append((J[:, :, None, :] * bs[self.position_rows][:, None, :, None]).ravel())
         if self._joint_rows:
             values.append(np.repeat(bs[self._joint_rows][:, None, :], n, axis=1).ravel())
-        index, used = self._scatter(ks)
-        A = np.empty((self.size + held, sp.P * n))
-        A[: self.size] = np.bincount(
-            index, weights=np.concatenate(values)[used], minlength=self.size * sp.P * n
-        ).reshape(self.size, sp.P * n)
+        index, used, unique = self._scatter(ks)
+        weights = (values[0] if len(values) == 1 else np.concatenate(values))[used]
+        A = np.zeros((self.size + held, sp.P * n))
+        flat = A[: self.size].reshape(-1)  # a view
+        if unique:  # bincount's sums of one term: 0 + w (−0 made +0, else w)
+            flat[index] = weights + 0.0
+        else:  # repeated blocks (a free end): in order from 0, as bincount sums them
+            np.add.at(flat, index, weights)
         if held:
             assert self.bounds is not None and len(self.bounds.active) == held  # the values' set
             A[self.size :] = self.bounds.jacobian_rows()
         return A
 
-    def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return (flat indices into the rows' Jacobian (m, P n), mask of the entries on variables) at ks.
+    def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Return (flat indices into the rows' Jacobian (m, P n), mask of the entries on variables, unique).
 
         The entries in :meth:`stacked_rows`' order: the position groups' (group, row, a, joint),
-        then the joint groups' (group, joint, a) (their D = I: the diagonal alone). Kept by ks.
+        then the joint groups' (group, joint, a) (their D = I: the diagonal alone). ``unique``:
+        no index repeats (else a free end's repeated blocks sum). Kept by ks.
         """
         key = ks.tobytes()
         if key not in self._scatters:
@@ -1085,7 +1133,8 @@ class _Problem:
                 parts.append((index, np.broadcast_to(blocks >= 0, index.shape)))
             index = np.concatenate([i.ravel() for i, _ in parts])
             used = np.concatenate([u.ravel() for _, u in parts])
-            self._scatters[key] = index[used], used
+            index = index[used]
+            self._scatters[key] = index, used, bool(np.unique(index).size == index.size)
         return self._scatters[key]
 
     def _points(self, C: np.ndarray, s: np.ndarray) -> tuple:
@@ -1123,7 +1172,7 @@ class _Problem:
         hand = Q[self.position_rows].T
         P_all, J_all, H_all = np.zeros(0), np.zeros(0), None
         if self.position_rows and lam is not None:
-            ell = np.column_stack([lam[self.offsets[r] : self.offsets[r] + 3] for r in self.position_rows])
+            ell = lam[self._multiplier_index]  # (3, M)
             P_all, J_all, H_all = self.point(hand, ell)
         elif self.position_rows:
             P_all, J_all = self.point_jacobian(hand)
@@ -1143,6 +1192,15 @@ class _Problem:
         J = J_all.reshape(-1, n, 3).transpose(0, 2, 1) if self.position_rows else None  # (M, 3, n)
         return out, (ks, bs, J, 0)
 
+    def _free_index(self, free) -> dict[int, int]:
+        """Return {via index: its column among the free times} of the mask ``free`` (m,) (kept by mask)."""
+        if free is None:
+            return {}
+        key = np.asarray(free, dtype=bool).tobytes()
+        if key not in self._free_indices:
+            self._free_indices[key] = {int(i): j for j, i in enumerate(np.nonzero(free)[0])}
+        return self._free_indices[key]
+
     def evaluate_rows(self, C, s, *, jacobian: bool = False, lam=None, blocks=None, free=None):
         """Return the rows' values at control points C and times s, with their derivatives on request.
 
@@ -1154,7 +1212,7 @@ class _Problem:
         """
         sp, n = self.spline, self.n
         out: list[_Rows] = []
-        free_index = {} if free is None else {int(i): j for j, i in enumerate(np.nonzero(free)[0])}
+        free_index = self._free_index(free)
         m_s = len(free_index)
         H_cs, H_ss = np.zeros((sp.P * n, m_s)), np.zeros((m_s, m_s))
         values = []
@@ -1218,23 +1276,25 @@ def _factor(
     instead of seven (each run's first step there, from the least-squares multipliers).
     """
     ab = spline.band(blocks)
-    penalty = np.zeros_like(blocks)
+    penalty: dict[int, np.ndarray] = {}  # the nonzero intervals of AᵀA's blocks
     for r in rows:
+        if r.k not in penalty:
+            penalty[r.k] = np.zeros(blocks.shape[1:])
         penalty[r.k] += np.einsum("rai,rbj->aibj", r.window, r.window)
-    ab_penalty = spline.band(penalty)
+    ab_penalty = spline.sparse_band(penalty)
     scale = float(np.max(np.abs(ab[0])))
     smallest = 1e-8 * scale / max(float(np.max(np.abs(ab_penalty[0]))), 1e-300)
     if probe:
-        cholesky_banded(ab + smallest * 100.0**5 * ab_penalty, lower=True, check_finite=False)
+        _cholesky(ab + smallest * 100.0**5 * ab_penalty)
     ladder = [(rho or smallest) * 100.0**j for j in range(6)]
     first = 0.0 if rho == 0.0 else ladder.pop(0)  # the last step's ρ (or none) first
     with contextlib.suppress(LinAlgError):
-        return cholesky_banded(ab + first * ab_penalty, lower=True, check_finite=False), first
+        return _cholesky(ab + first * ab_penalty), first
     if not probe:  # the largest next (the probe's ρ where ρ was 0): its failure raises
-        cholesky_banded(ab + ladder[-1] * ab_penalty, lower=True, check_finite=False)
+        _cholesky(ab + ladder[-1] * ab_penalty)
     for value in ladder:
         with contextlib.suppress(LinAlgError):
-            return cholesky_banded(ab + value * ab_penalty, lower=True, check_finite=False), value
+            return _cholesky(ab + value * ab_penalty), value
     raise LinAlgError("the Hessian is indefinite on the rows' null space")
 
 
@@ -1353,7 +1413,7 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
             lam = -np.linalg.lstsq(np.hstack([A, A_s]).T, np.r_[grad, np.zeros(m_s)], rcond=None)[0]
             residual = float(np.max(np.abs(np.r_[grad + A.T @ lam, A_s.T @ lam])))
             residual /= max(1.0, float(np.max(np.abs(grad))))
-            viol = float(np.max(np.abs(g), initial=0.0))
+            viol = float(np.abs(g).max(initial=0.0))
             wrong = _wrong_sign(pb, lam, grad)
             if last <= FINAL_STEP and residual <= KKT_TOL and viol <= ROW_TOL and wrong is not None:
                 # stationary on the active set, a bound pulling the wrong way: release it
@@ -1394,9 +1454,7 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
             # on the benchmark's hand-position cases at w = 1e-4 (seeds 0–5; one more on seed 3)
             # (every _EXACT_RETRY-th Gauss–Newton step tries it again all the same)
             g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, free=free)
-            factor = cholesky_banded(
-                spline.band(pb.gauss_newton_blocks(Y, damping=damping)), lower=True, check_finite=False
-            )
+            factor = _cholesky(spline.band(pb.gauss_newton_blocks(Y, damping=damping)))
             rho, exact, hessian = 0.0, False, None
         else:
             blocks = pb.hessian_blocks(Y)
@@ -1441,7 +1499,7 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
                 damping = max(_DAMPING, _DAMPING_RATE * damping)
             elif alpha >= 0.5:
                 damping = damping / _DAMPING_RATE if damping / _DAMPING_RATE >= _DAMPING else 0.0
-        step = max(float(np.max(np.abs(d_c))), float(np.max(np.abs(d_s), initial=0.0)))
+        step = max(float(np.abs(d_c).max()), float(np.abs(d_s).max(initial=0.0)))
         # a chord step that shrank the step less than tenfold: the next takes a new Hessian (the
         # benchmark's free-time case at w = 1e-4, seed 5: chord steps halving, past MAX_ITER)
         chord_ok = not chord or step <= 0.1 * last
@@ -1488,12 +1546,10 @@ def _hand_path_start(pb: _Problem, C: np.ndarray, s: np.ndarray) -> np.ndarray |
         return None
     start = sp.control_points(sp.variables(Q), pb.q0, pb.q_end)
     try:
-        metric = cholesky_banded(
-            sp.band(pb.gauss_newton_blocks(sp.pieces(start))), lower=True, check_finite=False
-        )
+        metric = _cholesky(sp.band(pb.gauss_newton_blocks(sp.pieces(start))))
         for _ in range(_PROJECTIONS):
             g, rows, _ = pb.evaluate_rows(start, s, jacobian=True)
-            if float(np.max(np.abs(g), initial=0.0)) <= _PROJECTED:
+            if float(np.abs(g).max(initial=0.0)) <= _PROJECTED:
                 return start
             A = np.vstack([r.A for r in rows])
             X = _solve(metric, A.T)
@@ -1554,7 +1610,7 @@ def _nearest_ik(pb: _Problem, D: np.ndarray, R: np.ndarray, iterations: int = 8)
         P, J = fk(Q.T)
         P = P.reshape(points, 3)
         error = D - P
-        if float(np.max(np.abs(error))) <= 1e-10:
+        if float(np.abs(error).max()) <= 1e-10:
             return Q
         J = J.reshape(points, pb.n, 3).transpose(0, 2, 1)
         rhs = error - np.einsum("kij,kj->ki", J, R - Q)
@@ -1586,8 +1642,8 @@ def _gauss_newton_factor(
     gauss_newton = pb.gauss_newton_blocks(Y, damping=damping)
     with contextlib.suppress(LinAlgError):
         ab = pb.spline.band(0.25 * blocks + 0.75 * gauss_newton)
-        return cholesky_banded(ab, lower=True, check_finite=False)
-    return cholesky_banded(pb.spline.band(gauss_newton), lower=True, check_finite=False)
+        return _cholesky(ab)
+    return _cholesky(pb.spline.band(gauss_newton))
 
 
 def _wrong_sign(pb: _Problem, lam: np.ndarray, grad: np.ndarray) -> int | None:
@@ -1685,8 +1741,9 @@ def _qp_step(
         # the working bounds' multipliers (side × λ ≥ 0) along t: the first to reach 0 leaves
         signs = np.array([sd for _, _, sd in bounds.active])
         u, du = signs * lam[m_via:], signs * r[m_via:]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratios = np.where(du < 0.0, np.maximum(u, 0.0) / -du, np.inf)
+        ratios = np.full(du.shape, np.inf)  # max(u, 0) / −du where du < 0 (no np.errstate: ~5 µs)
+        falling = du < 0.0
+        ratios[falling] = np.maximum(u[falling], 0.0) / -du[falling]
         leaving = int(np.argmin(ratios)) if ratios.size else -1
         t_dual = float(ratios[leaving]) if ratios.size else np.inf
         # a bound dependent on the working set does not move along z: no primal step
@@ -1799,9 +1856,9 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
             C_try = spline.control_points(c_try, pb.q0, pb.q_end)
             g_try, state = pb.stacked_values(C_try, s_try)  # the Jacobian below, where a correction follows
             carried = g_try.size - m - (0 if working is None else len(working))  # rows of bounds held here
-            off = float(
-                np.max(np.abs(np.concatenate([g_try[:m], g_try[g_try.size - carried :]])), initial=0.0)
-            )
+            off = float(np.abs(g_try[:m]).max(initial=0.0))  # (the method: no np.max wrapper)
+            if carried:
+                off = float(np.maximum(off, np.abs(g_try[g_try.size - carried :]).max()))
             if since == _STALLED and off > max(first / 2, _DIVERGED):  # not converging: a shorter step
                 break
             first, since = min(first, off), since + 1
@@ -1819,9 +1876,9 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
                     if merit <= merit_0 + 1e-4 * alpha * min(slope, 0.0) + 1e-11 * abs(f):
                         return C_try, s_try, alpha
                     break
-            target = np.concatenate(
-                [g_try[:m], g_try[m : m + held] - (1.0 - alpha) * r_b, g_try[g_try.size - carried :]]
-            )
+            target = g_try.copy()  # the working bounds' rows brought to (1 − α) r_b, the others to 0
+            if held:
+                target[m : m + held] -= (1.0 - alpha) * r_b
             A_try = pb.stacked_jacobian(state)
             _, _, correction, info = _GESV(A_try @ X, target)
             if info != 0:  # dependent rows at the trial point: a shorter step
@@ -1915,7 +1972,7 @@ class _WorkingSet:
         if solved is None:
             both = _solve(factor, np.column_stack([A_via.T, self.H_cs, *columns]))
             solved, Xb = (both[:, : self.m_via], both[:, self.m_via : m_vs]), both[:, m_vs:]
-        else:  # (LAPACK's pbtrs solves each column alone: the same bits as one solve of them all)
+        else:  # (_solve treats each column alone: the same bits as one solve of them all)
             Xb = _solve(factor, np.column_stack(columns)) if columns else np.zeros((width, 0))
         X, self.Xs = solved
         self._solved = {key: Xb[:, i] for i, key in enumerate(held)}
@@ -1959,8 +2016,15 @@ class _WorkingSet:
         row, m = self.m_via + i, self.m
         self.A[row : m - 1], self.XT[row : m - 1] = self.A[row + 1 : m], self.XT[row + 1 : m]
         self.m = m - 1
-        keep = np.delete(np.arange(self.K.shape[0]), self.m_s + row)
-        self.K = self.K[np.ix_(keep, keep)]
+        old, r = self.K, self.m_s + row  # K without row and column r: its four blocks around them
+        K = np.empty((old.shape[0] - 1, old.shape[1] - 1))
+        K[:r, :r], K[:r, r:], K[r:, :r], K[r:, r:] = (
+            old[:r, :r],
+            old[:r, r + 1 :],
+            old[r + 1 :, :r],
+            old[r + 1 :, r + 1 :],
+        )
+        self.K = K
 
     def clear(self) -> None:
         """Empty the active set: the via rows alone."""
@@ -1977,9 +2041,17 @@ class _WorkingSet:
 
 
 def _ordered(s: np.ndarray) -> bool:
-    """Whether the normalized times keep :data:`~planner.trajopt.via.MIN_GAP` from each other and the ends."""
-    gaps = np.diff(np.concatenate([[0.0], s, [1.0]]))
-    return bool(np.all(gaps >= MIN_GAP))
+    """Whether the normalized times keep :data:`~planner.trajopt.via.MIN_GAP` from each other and the ends.
+
+    The gaps as ``np.diff`` of (0, s, 1) computes them, in Python (a few times: ~1 µs against ~6
+    with the arrays); a NaN gap is not ordered.
+    """
+    previous = 0.0
+    for time_ in (*s.tolist(), 1.0):
+        if not time_ - previous >= MIN_GAP:
+            return False
+        previous = time_
+    return True
 
 
 def _time_columns(rows, free_idx, pb) -> np.ndarray:
