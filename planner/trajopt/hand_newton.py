@@ -1454,7 +1454,10 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
             # on the benchmark's hand-position cases at w = 1e-4 (seeds 0–5; one more on seed 3)
             # (every _EXACT_RETRY-th Gauss–Newton step tries it again all the same)
             g, rows, (H_cs, H_ss) = pb.evaluate_rows(C, s, jacobian=True, lam=lam, free=free)
-            factor = _cholesky(spline.band(pb.gauss_newton_blocks(Y, damping=damping)))
+            try:
+                factor = _cholesky(spline.band(pb.gauss_newton_blocks(Y, damping=damping)))
+            except LinAlgError:  # as in the exact branch: declined to the whole NLP, not raised
+                return None
             rho, exact, hessian = 0.0, False, None
         else:
             blocks = pb.hessian_blocks(Y)
