@@ -8,14 +8,12 @@ check: FK to 1e-12 within the limits). ``nearest`` must be in the limits, reprod
 1e-12 and be no farther from q_ref than that truth (+1e-9 rad).
 """
 
-import math
-
 import numpy as np
 from conftest import derandomized
 from hypothesis import given
 from hypothesis import strategies as st
 from test_ik_near_rounded import pose_error, rounded  # noqa: F401 (the fixture)
-from test_ik_near_singular_pairs import both_pairs, multistart
+from test_ik_near_singular_pairs import both_pairs, multistart, pair_case
 
 import planner as pl
 from planner.ik import analytic
@@ -87,12 +85,9 @@ def test_descend_band_keeps_a_solution_no_farther(rounded, case):  # noqa: F811
 
     The arm's own Pinocchio FK decides (not the compiled chain the step uses), against q itself.
     """
-    digits, u, small, bend, edge, u_ref = case
-    arm, ik = rounded(digits, 0.0, 0)
+    arm, ik = rounded(case[0], 0.0, 0)
     lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
-    q = np.where(edge < 0, lo, np.where(edge > 0, hi, lo + u * (hi - lo)))
-    q[1], q[3], q[5] = small[0], math.copysign(min(abs(bend), hi[3]), bend), small[1]
-    q_ref = lo + u_ref * (hi - lo)
+    q, q_ref = pair_case(arm, case)
     T = arm.fk(q)
     p = ik._polisher.descend_band(T, q, q_ref, tol=5e-13)
     assert np.all(p >= lo) and np.all(p <= hi)

@@ -90,6 +90,19 @@ def both_pairs(draw):
     return digits, u, small, bend, edge, u_ref
 
 
+def pair_case(arm, case) -> tuple[np.ndarray, np.ndarray]:
+    """(q, q_ref) of a :func:`both_pairs` draw on ``arm``.
+
+    q on its limits where ``edge`` says so, else at the fractions u of its ranges; θ2 and θ6
+    the draw's small values, θ4 bent by ``bend`` (within its upper limit); q_ref at u_ref.
+    """
+    _, u, small, bend, edge, u_ref = case
+    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
+    q = np.where(edge < 0, lo, np.where(edge > 0, hi, lo + u * (hi - lo)))
+    q[1], q[3], q[5] = small[0], math.copysign(min(abs(bend), hi[3]), bend), small[1]
+    return q, lo + u_ref * (hi - lo)
+
+
 @derandomized(6)
 @given(case=both_pairs())
 def test_nearest_at_both_pairs_aligned(rounded, case):  # noqa: F811
@@ -99,12 +112,8 @@ def test_nearest_at_both_pairs_aligned(rounded, case):  # noqa: F811
     it); with q_ref on every lower limit NearIK keeps the ideal arm's nearest, away from the
     families (:func:`test_known_miss_ideal_closed_form_at_both_pairs`).
     """
-    digits, u, small, bend, edge, u_ref = case
-    arm, ik = rounded(digits, 0.0, 0)
-    lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
-    q = np.where(edge < 0, lo, np.where(edge > 0, hi, lo + u * (hi - lo)))
-    q[1], q[3], q[5] = small[0], math.copysign(min(abs(bend), hi[3]), bend), small[1]
-    check(arm, ik, q, lo + u_ref * (hi - lo))
+    arm, ik = rounded(case[0], 0.0, 0)
+    check(arm, ik, *pair_case(arm, case))
 
 
 def test_known_miss_ideal_closed_form_at_both_pairs(rounded):  # noqa: F811
@@ -209,16 +218,13 @@ def test_nearest_at_both_pairs_against_random_starts(rounded, case):  # noqa: F8
     numeric IK from q_ref, descended, reaches 3.27516. With the landings of a lattice over the
     pair family (:func:`planner.ik.aligned.pair_landings`): 3.27406.
     """
-    digits, u, small, bend, edge, u_ref = case
-    arm, ik = rounded(digits, 0.0, 0)
+    arm, ik = rounded(case[0], 0.0, 0)
     lo, hi = np.asarray(arm.lower, float), np.asarray(arm.upper, float)
-    q = np.where(edge < 0, lo, np.where(edge > 0, hi, lo + u * (hi - lo)))
-    q[1], q[3], q[5] = small[0], math.copysign(min(abs(bend), hi[3]), bend), small[1]
-    q_ref = lo + u_ref * (hi - lo)
+    q, q_ref = pair_case(arm, case)
     T = arm.fk(q)
     s = ik.nearest(T, q_ref)
     assert np.all(s >= lo) and np.all(s <= hi) and pose_error(arm, s, T) <= 1e-12
-    starts = np.random.default_rng(int(1e6 * u[0])).uniform(lo, hi, (8, 7))
+    starts = np.random.default_rng(int(1e6 * case[1][0])).uniform(lo, hi, (8, 7))
     best, where = multistart(arm, ik, T, q, q_ref, starts)
     assert np.linalg.norm(s - q_ref) <= best + 1e-9, (q.tolist(), q_ref.tolist(), where)
 
