@@ -61,11 +61,19 @@ def shoulder(arm, name: str) -> np.ndarray:
 def reach(name: str) -> tuple[float, tuple[float, ...]]:
     """(r_max [m], a configuration reaching it): the largest in-limit distance of the hand from the shoulder.
 
-    Bounded maximization (L-BFGS-B) from 40 random in-limit starts and the middle; the best
-    kept. The distance does not depend on the shoulder joints (they turn the arm about it).
+    :func:`farthest` from :func:`shoulder`. The distance does not depend on the shoulder joints
+    (they turn the arm about it).
     """
     arm = arm_of(name)
-    c = shoulder(arm, name)
+    return farthest(arm, shoulder(arm, name))
+
+
+def farthest(arm, c: np.ndarray) -> tuple[float, tuple[float, ...]]:
+    """(max ‖p(q) − c‖ [m], its q) over the joint limits, as found: a lower bound of the true maximum.
+
+    Bounded maximization (L-BFGS-B) from 40 random in-limit starts and the middle; the best
+    kept.
+    """
     lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
     rng = np.random.default_rng(0)
     best = (-1.0, None)

@@ -607,6 +607,8 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
                 return found
         if guess is not None:
             previous["guess"], s0 = guess
+    elif pb.solver == "ipopt":  # the seed is the guess; its via points are checked as without one
+        _forward_ik(pb, failed)
 
     def solve_at(s):
         key = np.asarray(s, dtype=float).tobytes()
@@ -881,38 +883,22 @@ def _ik_configurations(pb: _Problem, failed: dict[int, str] | None = None) -> li
     Raises
     ------
     Unreachable, NotConverged
-        The forward pass's IK of an exact hand via point (tolerances 0) fails: no motion
+        The forward pass's IK of a hand via point fails (:func:`_forward_ik`) and the point
+        lies beyond the arm's proved reach by more than its tolerance (Unreachable,
+        :func:`_beyond_reach`); or, of an exact hand via point (tolerances 0): no motion
         passes through it (Unreachable: the IK proves that no in-limit configuration reaches
         it), or none was found (NotConverged); the message names the via point
         (:func:`_named`). A via point with a tolerance may be reached within it where its
         exact value is not: None, and the whole NLP decides (the failure recorded in
         ``failed``, {via index: the IK's message}, for :func:`_edge_hint`).
     """
-    from planner.ik import solve_numeric
-
-    def ik(v, q_seed):
-        if v.kind == "q":
-            return v.value
-        q = np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
-        return q if v.kind != "pose" else _off_the_limits(pb.arm, v.value, q_seed, q)
-
-    forward, q_seed = [], pb.q0
-    for i, v in enumerate(pb.via):
-        try:
-            q_seed = ik(v, q_seed)
-        except (Unreachable, NotConverged) as exc:
-            if v.tol == 0.0 and v.rot_tol == 0.0:
-                raise _named(exc, i, v) from exc
-            if failed is not None:
-                failed[i] = str(exc)
-            return None
-        except PlannerError:
-            return None
-        forward.append(q_seed)
+    forward = _forward_ik(pb, failed)
+    if forward is None:
+        return None
     backward = list(forward)
     try:
         for k in range(len(pb.via) - 2, -1, -1):
-            backward[k] = ik(pb.via[k], backward[k + 1])
+            backward[k] = _via_ik(pb, pb.via[k], backward[k + 1])
     except PlannerError:
         return None
     rate = np.ones(pb.arm.n) if pb.v_max is None else pb.v_max
@@ -930,6 +916,73 @@ def _ik_configurations(pb: _Problem, failed: dict[int, str] | None = None) -> li
     if min(cost) >= (1.0 - _BRANCH_GAIN) * float(np.sum(np.max(moves, axis=1))):
         return forward
     return paths[int(np.argmin(cost))][1:]
+
+
+def _via_ik(pb: _Problem, v: Via, q_seed: np.ndarray) -> np.ndarray:
+    """Return via point v's configuration: its own, or the IK of a hand point nearest q_seed.
+
+    As :func:`_ik_configurations` takes it (a pose's kept off the limits, :func:`_off_the_limits`).
+    """
+    from planner.ik import solve_numeric
+
+    if v.kind == "q":
+        return v.value
+    q = np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
+    return q if v.kind != "pose" else _off_the_limits(pb.arm, v.value, q_seed, q)
+
+
+def _forward_ik(pb: _Problem, failed: dict[int, str] | None = None) -> list[np.ndarray] | None:
+    """Return the forward pass of :func:`_ik_configurations` (each IK nearest the previous), or None.
+
+    Raises Unreachable naming a hand via point beyond the proved reach by more than its
+    tolerance (:func:`_beyond_reach`) or, of tolerance 0, whose IK proves it unreachable, and
+    NotConverged naming one of tolerance 0 whose IK found none; a failure of a via point with a
+    tolerance is recorded in ``failed`` and gives None, as does any other IK error.
+    """
+    forward, q_seed = [], pb.q0
+    for i, v in enumerate(pb.via):
+        try:
+            q_seed = _via_ik(pb, v, q_seed)
+        except (Unreachable, NotConverged) as exc:
+            beyond = _beyond_reach(pb.arm, i, v)
+            if beyond is not None:
+                raise beyond from exc
+            if v.tol == 0.0 and v.rot_tol == 0.0:
+                raise _named(exc, i, v) from exc
+            if failed is not None:
+                failed[i] = str(exc)
+            return None
+        except PlannerError:
+            return None
+        forward.append(q_seed)
+    return forward
+
+
+def _beyond_reach(arm, i: int, v: Via) -> Unreachable | None:
+    """Return Unreachable when hand via point i lies beyond the arm's proved reach by more than its tol.
+
+    ‖p_v − c‖ − tol > r for the ball (c, r) of :func:`planner.trajopt.reach.reach_bound`
+    (every in-limit hand position lies in it), p_v the via point's position; else None (also
+    for an arm without a bound). Asked only where the via point's IK failed (the bound of the
+    Panda takes ~2 s of branch and bound, once per arm).
+    """
+    from planner.trajopt.reach import reach_bound
+
+    bound = reach_bound(arm)
+    if bound is None:
+        return None
+    p = v.value if v.kind == "position" else v.value[:3, 3]
+    distance = float(np.linalg.norm(p - bound.centre))
+    if distance - v.tol <= bound.radius:
+        return None
+    within = f" (its tolerance {v.tol:g} m)" if v.tol > 0 else ""
+    return Unreachable(
+        f"via[{i}] ({v.describe()}) is out of reach of {arm.name}: its position is {distance:.9g} m "
+        f"from the shoulder point {np.round(bound.centre, 6).tolist()}{within}, farther than any "
+        f"in-limit configuration reaches ({bound.radius:.9g} m, proved by {bound.method} over the "
+        f"joint indices {list(bound.joints)}); move it {distance - v.tol - bound.radius:.3g} m closer",
+        index=i,
+    )
 
 
 def _named(exc: Unreachable | NotConverged, i: int, v: Via) -> Unreachable | NotConverged:
@@ -1404,8 +1457,11 @@ def min_jerk(
         outside the limits or (0, T), out of order, or of the hand with a QP solver.
     Unreachable
         No in-limit configuration reaches the target (from the IK seed), or an exact hand
-        via point (tolerances 0; without a seed), the message naming it (``via[i]``, the
-        error's ``index``); where the IK finds none without proving it, NotConverged.
+        via point (tolerances 0; with a seed too), the message naming it (``via[i]``, the
+        error's ``index``); where the IK finds none without proving it, NotConverged. A hand
+        via point whose IK fails and which lies farther from the shoulder than the arm's
+        proved reach (:func:`planner.trajopt.reach.reach_bound`) by more than its tolerance
+        is Unreachable too, the message giving both distances.
     InfeasibleProblem
         The bounds cannot hold (e.g. a duration too short for v_max); ``status`` is the solver's.
     NotConverged
