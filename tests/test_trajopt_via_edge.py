@@ -162,8 +162,11 @@ def test_the_free_time_search_through_configurations_at_a_limit_names_them_where
     strict=True,
     reason="free via times through configurations 1e-6 rad from a limit: the time search does not "
     "converge (NotConverged after 200 QP solves, the gradient's norm jumping between 1e9 and 1e11 "
-    "from one solve to the next: the via rows nearly dependent on the Bézier-point bounds, their "
-    "multipliers and so the envelope gradient unreliable)",
+    "from one solve to the next). Not the multipliers: DAQP's and quadprog's gradients agree, and "
+    "match central differences of V at 1e-7 (5.2e9 against 5.3e9 and 5.0e9); V itself is stiff, "
+    "its one-sided differences at 1e-5 are 1.8e10 and 4e8 (curvature ~1e15 in normalized time): "
+    "the interval's Bézier points pinned to the limit around the via point, the active set "
+    "changing with the via's place in its interval",
 )
 def test_the_joint_cost_finds_free_times_through_configurations_at_a_limit():
     arm, q0, kwargs, edges = joint_case("iiwa14", 1, 1e-6, stop=False, times="free")

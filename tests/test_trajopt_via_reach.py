@@ -132,3 +132,35 @@ def test_with_a_seed_a_pose_reached_only_outside_the_limits_is_unreachable_namin
     assert unreachable("iiwa14", "outside", kwargs, edges)
     with pytest.raises(Unreachable, match=rf"via\[{edges[0]}\] \(hand pose via point"):
         min_jerk(arm, q0, seed=_seed(arm, q0, kwargs), **kwargs)
+
+
+def test_a_solver_error_names_the_hand_points_next_to_the_reach():
+    """The clause added to a solver's error through via points (min_jerk._edge_hint)."""
+    import importlib
+
+    mj = importlib.import_module("planner.trajopt.min_jerk")
+    arm, q0, kwargs, edges, _ = edge_case("panda", 1, "reach", times="free", stop=True)
+    pb = mj._problem(
+        arm, q0, kwargs["target"], None, 2.0, 50, "hand", None, None, None, None, None, 1e-4, kwargs["via"]
+    )
+    hint = mj._edge_hint(pb, {})
+    c, r = shoulder(arm, "panda"), reach("panda")[0]
+    for i, v in enumerate(kwargs["via"]):
+        inside = r - np.linalg.norm(v.value - c)  # the truth's reach: the bound is within 1e-9 m of it
+        assert (f"via[{i}] " in hint) == (inside <= 1e-3), (i, inside, hint)
+    assert all(f"via[{i}] " in hint for i in edges)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_free_times_through_hand_points_next_to_the_panda_reach_with_a_stop(seed):
+    """Main at 4eb5cbe: seed 0 NotConverged after IPOPT's 1000 iterations (87–180 s wall).
+
+    Seed 1 InfeasibleProblem; neither error named a via point.
+    """
+    from test_trajopt_via_edge import outcome
+
+    arm, q0, kwargs, edges, _ = edge_case("panda", seed, "reach", times="free", stop=True)
+    result = outcome(arm, q0, kwargs, edges)  # verified, or a PlannerError naming an edge via point
+    if seed == 0:
+        assert result == "answer"

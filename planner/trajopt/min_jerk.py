@@ -549,11 +549,14 @@ def _start_times(pb: _Problem, end, q_end) -> np.ndarray:
     return spread_times(pb.via, np.array(points, dtype=float), pb.duration, floors=floors)
 
 
-def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info: dict, failed=None):
+def _solve_through(
+    pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info: dict, failed=None, best=None
+):
     """Solve through the via points: (x, λ_x, record, f, s) with s the normalized via times.
 
     ``failed``: a dict where the IK failures of via points with a tolerance are recorded
-    (:func:`_ik_configurations`).
+    (:func:`_ik_configurations`); ``best``: a dict where the free-time search keeps its least
+    cost's times (:func:`planner.trajopt.via.search`).
 
     Given times: one solve (the QP, or IPOPT with the re-solves of :func:`_solve_ipopt`).
     Free times: the nested search of :func:`planner.trajopt.via.search` over solves at fixed
@@ -641,7 +644,7 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
             s0 = _rate_free_times(pb, end, hull)
     # IPOPT's solves (tol 1e-9) fix the times to ~1e-8 (normalized); the QP's to rounding
     xtol = 1e-8 if pb.solver == "ipopt" else 1e-10
-    s, solves = search(evaluate, s0, free, xtol=xtol, model=model) if free.any() else (s0, 1)
+    s, solves = search(evaluate, s0, free, xtol=xtol, model=model, best=best) if free.any() else (s0, 1)
     x, mult, record, f = solve_at(s)
     info.update(seen[np.asarray(s, dtype=float).tobytes()][1])
     spent = [out[2] for out, _ in seen.values()]
@@ -996,14 +999,32 @@ def _named(exc: Unreachable | NotConverged, i: int, v: Via) -> Unreachable | Not
 #: [rad] How near its limit a joint of a configuration via point is named by :func:`_edge_hint`.
 _EDGE = 1e-3
 
+#: [m] How near the arm's proved reach (:func:`planner.trajopt.reach.reach_bound`) a hand via
+#: point is named by :func:`_edge_hint`.
+_REACH_EDGE = 1e-3
+
+
+def _inside_reach(arm, v: Via) -> float | None:
+    """Return how far [m] hand via point v lies inside the arm's proved reach (r − ‖p_v − c‖), or None.
+
+    None for a configuration and for an arm without a bound.
+    """
+    from planner.trajopt.reach import reach_bound
+
+    if v.kind == "q" or (bound := reach_bound(arm)) is None:
+        return None
+    p = v.value if v.kind == "position" else v.value[:3, 3]
+    return bound.radius - float(np.linalg.norm(p - bound.centre))
+
 
 def _edge_hint(pb: _Problem, failed: dict[int, str]) -> str:
     """Return a clause naming the via points at the edge of the arm's range, or ''.
 
     Added to a solver's error through via points: the configurations with joints within
     :data:`_EDGE` of a limit (passed there only at rest in that joint: the rows are nearly
-    dependent on the limits', and the free-time search's gradient from their multipliers
-    unreliable), and the via points of tolerance whose exact value no IK reached (``failed``).
+    dependent on the limits', and the free-time search's cost stiff in the times), the hand
+    points within :data:`_REACH_EDGE` of the proved reach (:func:`_inside_reach`), and the via
+    points of tolerance whose exact value no IK reached (``failed``).
     """
     parts = []
     for i, v in enumerate(pb.asked):
@@ -1015,6 +1036,11 @@ def _edge_hint(pb: _Problem, failed: dict[int, str]) -> str:
                     f"via[{i}] ({v.describe()}) holds joint(s) {close.tolist()} within "
                     f"{max(float(gap[close].max()), 0.0):.3g} rad of their limits"
                 )
+        elif (inside := _inside_reach(pb.arm, v)) is not None and inside <= _REACH_EDGE:
+            parts.append(
+                f"via[{i}] ({v.describe()}) lies {max(inside, 0.0):.3g} m inside the proved reach of "
+                f"{pb.arm.name} (a stretched arm, where the hand's rows are nearly singular)"
+            )
         if i in failed:
             parts.append(f"via[{i}] ({v.describe()}): no in-limit IK reaches its exact value ({failed[i]})")
     if not parts:
@@ -1097,17 +1123,23 @@ def _joint_guess(pb: _Problem, q_end, configurations):
     The guess of an IPOPT solve through via points when the reduced problem declines: every
     via point replaced by its configuration (:func:`_ik_configurations`), the same bounds and
     free times, the end fixed at ``q_end``. When that QP's time search fails, the QP once at
-    the free times :func:`_move_times` gives (its search started where v_max cannot hold).
-    None without configurations or when both fail (IPOPT then starts from the quintic to
-    q_end and the spread times).
+    the free times :func:`_move_times` gives (its search started where v_max cannot hold),
+    then once at the times of the least cost that search solved (a guess needs no optimal
+    times: through configurations next to a joint limit the search's cost is stiff in the
+    times and took its 200 solves without converging, the Panda's stretched elbow near its
+    limit among them). None without configurations or when all fail (IPOPT then starts from
+    the quintic to q_end and the spread times).
     """
     if configurations is None:
         return None
     layout, arm = pb.layout, pb.arm
     lb, ub = bounds(layout, arm, pb.q0, q_end, pb.duration, pb.v_max, pb.a_max, pb.j_max)
     hull = bezier_bounds(layout, arm, pb.q0, q_end)
-    times = [v.t for v in pb.via], _move_times(pb, q_end, configurations)
-    for given in times:
+    best: dict = {}  # the first search's least cost
+    times = [v.t for v in pb.via], _move_times(pb, q_end, configurations), None
+    for k, given in enumerate(times):
+        if k == 2 and "s" in best:
+            given = [float(t) for t in best["s"] * pb.duration]
         if given is None:
             continue
         via = tuple(
@@ -1116,7 +1148,9 @@ def _joint_guess(pb: _Problem, q_end, configurations):
         )
         joint = replace(pb, cost="joint", solver="qp", q_goal=q_end, target=None, kind="q", via=via)
         try:
-            x, _, _, _, s = _solve_through(joint, "q", q_end, q_end, (lb, ub), hull, None, {})
+            x, _, _, _, s = _solve_through(
+                joint, "q", q_end, q_end, (lb, ub), hull, None, {}, best=best if k == 0 else None
+            )
         except PlannerError:
             continue
         return x, s

@@ -414,6 +414,7 @@ def search(
     xtol: float = 1e-10,
     max_evaluations: int = 200,
     model=None,
+    best: dict | None = None,
 ) -> tuple[np.ndarray, int]:
     """Minimize V(s) over the free via times: Newton or BFGS on the gap variables of :class:`_Gaps`.
 
@@ -430,7 +431,9 @@ def search(
     own error) is taken too. Stops when the step moves every time by less than ``xtol``
     (normalized). ``model`` (m, m): the Hessian in s of a related cost (the hand cost's
     search gets the joint cost's at its optimum) whose inverse, mapped to z and scaled to V
-    at the first update (Shanno), starts BFGS instead of the identity. Returns (s, evaluations).
+    at the first update (Shanno), starts BFGS instead of the identity. ``best``: a dict that
+    keeps {"V", "s"} of the least V solved so far (what a failed search found: a guess).
+    Returns (s, evaluations).
 
     Raises
     ------
@@ -451,6 +454,8 @@ def search(
                 solver="bfgs",
             )
         out = evaluate(s)
+        if best is not None and float(out[0]) < best.get("V", np.inf):
+            best.update(V=float(out[0]), s=np.array(s))
         g = J.T @ np.asarray(out[1], dtype=float)
         curvature = None if len(out) < 3 or out[2] is None else J.T @ np.asarray(out[2], dtype=float) @ J
         return float(out[0]), g, s, J, curvature
