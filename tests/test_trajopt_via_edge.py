@@ -157,20 +157,41 @@ def test_the_free_time_search_through_configurations_at_a_limit_names_them_where
     assert outcome(arm, q0, kwargs, edges) in ("answer", "error")
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="free via times through configurations 1e-6 rad from a limit: the time search does not "
-    "converge (NotConverged after 200 QP solves, the gradient's norm jumping between 1e9 and 1e11 "
-    "from one solve to the next). Not the multipliers: DAQP's and quadprog's gradients agree, and "
-    "match central differences of V at 1e-7 (5.2e9 against 5.3e9 and 5.0e9); V itself is stiff, "
-    "its one-sided differences at 1e-5 are 1.8e10 and 4e8 (curvature ~1e15 in normalized time): "
-    "the interval's Bézier points pinned to the limit around the via point, the active set "
-    "changing with the via's place in its interval",
-)
+def _on_knots(traj, kwargs, edges) -> None:
+    """Assert that the free via points put on knots (info["via"]'s on_knot) lie on knots: edge ones only."""
+    intervals = kwargs["knots"] - 1
+    for i, rec in enumerate(traj.info["via"]):
+        if rec.get("on_knot"):
+            assert i in edges
+            k = rec["t"] / kwargs["duration"] * intervals
+            assert abs(k - round(k)) <= 1e-9
+
+
 def test_the_joint_cost_finds_free_times_through_configurations_at_a_limit():
+    """Main at 4eb5cbe: NotConverged after 200 QP solves (the cost's valleys at the knots: _on_knots)."""
     arm, q0, kwargs, edges = joint_case("iiwa14", 1, 1e-6, stop=False, times="free")
-    assert outcome(arm, q0, kwargs, edges) == "answer"
+    traj = min_jerk(arm, q0, **kwargs)
+    verified(arm, traj, kwargs)
+    _on_knots(traj, kwargs, edges)
+    assert any(rec.get("on_knot") for rec in traj.info["via"])
+
+
+@pytest.mark.slow
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    name=st.sampled_from(ARMS),
+    seed=st.integers(0, 10**6),
+    delta=st.sampled_from([0.0, 1e-9, 1e-6, 1e-4]),
+    stop=st.booleans(),
+)
+def test_every_joint_cost_limit_case_at_free_times_is_answered(name, seed, delta, stop):
+    arm, q0, kwargs, edges = joint_case(name, seed, delta, stop=stop, times="free")
+    try:
+        traj = min_jerk(arm, q0, **kwargs)
+    except PlannerError as exc:
+        raise AssertionError(f"no answer: {exc}") from exc
+    verified(arm, traj, kwargs)
+    _on_knots(traj, kwargs, edges)
 
 
 @pytest.mark.slow

@@ -72,7 +72,17 @@ from planner.trajopt.transcription import (
     resample_guess,
     velocity_midpoints,
 )
-from planner.trajopt.via import VIA_SLACK, Via, aimed, checked_vias, locate, search, spread_times, weights
+from planner.trajopt.via import (
+    MIN_GAP,
+    VIA_SLACK,
+    Via,
+    aimed,
+    checked_vias,
+    locate,
+    search,
+    spread_times,
+    weights,
+)
 
 __all__ = ["min_jerk", "solve"]
 
@@ -644,7 +654,24 @@ def _solve_through(
             s0 = _rate_free_times(pb, end, hull)
     # IPOPT's solves (tol 1e-9) fix the times to ~1e-8 (normalized); the QP's to rounding
     xtol = 1e-8 if pb.solver == "ipopt" else 1e-10
-    s, solves = search(evaluate, s0, free, xtol=xtol, model=model, best=best) if free.any() else (s0, 1)
+    best = {} if best is None else best
+    # through free configurations at a limit, a search that fails takes a shorter budget
+    budget = _PINNED_EVALUATIONS if _pinned(pb, free).any() else 200
+    try:
+        s, solves = (
+            search(evaluate, s0, free, xtol=xtol, model=model, best=best, max_evaluations=budget)
+            if free.any()
+            else (s0, 1)
+        )
+    except NotConverged as exc:
+        snapped = _on_knots(pb, free, best.get("s")) if exc.status == "via_search" else None
+        if snapped is None:
+            raise
+        s1, on_knots = snapped
+        rest = free & ~on_knots
+        s, solves = search(evaluate, s1, rest, xtol=xtol, model=model) if rest.any() else (s1, 1)
+        solves = len(seen)  # the distinct solves of both searches
+        info["via_on_knots"] = np.flatnonzero(on_knots).tolist()
     x, mult, record, f = solve_at(s)
     info.update(seen[np.asarray(s, dtype=float).tobytes()][1])
     spent = [out[2] for out, _ in seen.values()]
@@ -654,6 +681,51 @@ def _solve_through(
         record["iterations"] = sum(r["iterations"] for r in spent)
     info["via_solves"] = solves
     return x, mult, record, f, s
+
+
+#: The QP's free-time search budget [solves] through configurations at a joint limit
+#: (:func:`_pinned`), before :func:`_on_knots` puts them on knots; 200 otherwise. The searches
+#: of the via tests that converge take 5–20 solves.
+_PINNED_EVALUATIONS = 60
+
+
+def _pinned(pb: _Problem, free) -> np.ndarray:
+    """Return the mask (m,) of the QP's free configuration via points with a joint within _EDGE of a limit.
+
+    All False for IPOPT.
+    """
+    mask = np.zeros(len(pb.via), dtype=bool)
+    if pb.solver == "ipopt":
+        return mask
+    for i, v in enumerate(pb.asked):
+        if free[i] and v.kind == "q":
+            mask[i] = bool(np.any(np.minimum(v.value - pb.arm.lower, pb.arm.upper - v.value) <= _EDGE))
+    return mask
+
+
+def _on_knots(pb: _Problem, free, s) -> tuple[np.ndarray, np.ndarray] | None:
+    """Return (times s (m,), mask) with the free configurations at a joint limit moved onto knots, or None.
+
+    The QP's free-time search through a configuration via point with a joint within
+    :data:`_EDGE` of a limit: there the interval around the via point has its Bézier points
+    pinned to the limit unless the via point sits on a knot, and the cost V(s) has a valley
+    narrower than 0.1 h_s at every knot, 20–35 % deep, with walls of slope ~1e9 (the iiwa 14
+    through three such configurations 1e-6 rad from their limits, tests/via_edge.py
+    ``joint_case``: 200 solves without converging). Those via points (:func:`_pinned`) are put
+    on the knot nearest the least-cost times ``s`` of the failed search (normalized, (m,)), the
+    other free times searched again. None (the search's error stands) without such a via
+    point, without ``s``, for IPOPT, or when two of them would share a knot or come within
+    2 :data:`MIN_GAP` of a neighbour.
+    """
+    mask = _pinned(pb, free)
+    if s is None or not mask.any():
+        return None
+    N = pb.layout.intervals
+    out = np.array(s, dtype=float)
+    out[mask] = np.clip(np.round(out[mask] * N), 1, N - 1) / N
+    if np.min(np.diff(np.r_[0.0, out, 1.0])) < 2 * MIN_GAP:
+        return None
+    return out, mask
 
 
 def _newton_applies(pb: _Problem, kind: str, free) -> bool:
@@ -1186,10 +1258,11 @@ def _move_times(pb: _Problem, q_end, configurations) -> list[float] | None:
     return [float(t) for t in out[1:-1]]
 
 
-def _via_report(pb: _Problem, sol: Solution, s, solver: str) -> list[dict]:
+def _via_report(pb: _Problem, sol: Solution, s, solver: str, on_knots=()) -> list[dict]:
     """Return each via point's achieved time and errors, checked (NotConverged beyond tolerance).
 
-    Per via: kind, t [s], free, tol, rot_tol, stop, error (max_j |q_j(t) − q_v,j| [rad] or
+    Per via: kind, t [s], free, on_knot (a free time put on a knot, :func:`_on_knots`: the
+    indices ``on_knots``), tol, rot_tol, stop, error (max_j |q_j(t) − q_v,j| [rad] or
     ‖p(q(t)) − p_v‖ [m]), rot_error [rad] (a pose: the angle of R_vᵀ R), speed and
     acceleration (a stop: max_j |q̇_j(t)| [rad/s], |q̈_j(t)| [rad/s²]), evaluated on the
     exact cubic; beyond tol (or 0) by more than :data:`~planner.trajopt.via.VIA_SLACK`, the
@@ -1200,6 +1273,8 @@ def _via_report(pb: _Problem, sol: Solution, s, solver: str) -> list[dict]:
     out = []
     for i, v in enumerate(pb.asked):  # the via points asked for, not those aimed at
         rec: dict[str, Any] = {"kind": v.kind, "t": float(times[i]), "free": v.t is None, "tol": v.tol}
+        if v.t is None:
+            rec["on_knot"] = i in on_knots
         rec["stop"] = v.stop
         if v.kind == "q":
             rec["error"] = float(np.max(np.abs(q[i] - v.value)))
@@ -1314,8 +1389,9 @@ def solve(
     record.pop("via_gradient", None)
     info.update(record)
     sol = _verified(pb, layout, x, end, record["solver"], info)
+    on_knots = info.pop("via_on_knots", [])
     if s is not None:
-        info["via"] = _via_report(pb, sol, s, record["solver"])
+        info["via"] = _via_report(pb, sol, s, record["solver"], on_knots)
     info["cost"] = f_opt / duration**5
     info["joint_jerk"] = sol.joint_cost
     info["multipliers"] = _multipliers(layout, mult, midpoint)
