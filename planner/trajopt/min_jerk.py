@@ -1520,8 +1520,12 @@ def min_jerk(
         ``via.LIMIT_CLEARANCE`` = 5e-7 rad at least that far inside the limits
         (:func:`planner.trajopt.via.aimed`; ``info["via"]`` reports the errors from the one
         asked for). A solver's error through via points names those at the edge of the arm's
-        range (joints within 1e-3 rad of a limit; a hand point of tolerance whose exact value
-        no IK reached).
+        range (joints within 1e-3 rad of a limit; a hand point within 1e-3 m of the proved
+        reach, :mod:`planner.trajopt.reach`; a hand point of tolerance whose exact value no IK
+        reached). With the joint cost, free configuration via points with a joint within
+        1e-3 rad of a limit are put on knots when the time search has not converged in 60
+        solves (the cost has a narrow valley at every knot there; ``info["via"]``'s
+        ``on_knot``), the other free times searched again.
     dt : float, optional
         Return samples every ≈ dt [s] of the exact piecewise cubic (T/round(T/dt)); dt in
         [``MIN_DT``, ``MAX_DT``] and T / dt + 1 ≤ ``MAX_SAMPLES``, checked before the solve.
