@@ -72,7 +72,17 @@ from planner.trajopt.transcription import (
     resample_guess,
     velocity_midpoints,
 )
-from planner.trajopt.via import VIA_SLACK, Via, aimed, checked_vias, locate, search, spread_times, weights
+from planner.trajopt.via import (
+    MIN_GAP,
+    VIA_SLACK,
+    Via,
+    aimed,
+    checked_vias,
+    locate,
+    search,
+    spread_times,
+    weights,
+)
 
 __all__ = ["min_jerk", "solve"]
 
@@ -549,11 +559,14 @@ def _start_times(pb: _Problem, end, q_end) -> np.ndarray:
     return spread_times(pb.via, np.array(points, dtype=float), pb.duration, floors=floors)
 
 
-def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info: dict, failed=None):
+def _solve_through(
+    pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info: dict, failed=None, best=None
+):
     """Solve through the via points: (x, λ_x, record, f, s) with s the normalized via times.
 
     ``failed``: a dict where the IK failures of via points with a tolerance are recorded
-    (:func:`_ik_configurations`).
+    (:func:`_ik_configurations`); ``best``: a dict where the free-time search keeps its least
+    cost's times (:func:`planner.trajopt.via.search`).
 
     Given times: one solve (the QP, or IPOPT with the re-solves of :func:`_solve_ipopt`).
     Free times: the nested search of :func:`planner.trajopt.via.search` over solves at fixed
@@ -607,6 +620,8 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
                 return found
         if guess is not None:
             previous["guess"], s0 = guess
+    elif pb.solver == "ipopt":  # the seed is the guess; its via points are checked as without one
+        _forward_ik(pb, failed)
 
     def solve_at(s):
         key = np.asarray(s, dtype=float).tobytes()
@@ -639,7 +654,24 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
             s0 = _rate_free_times(pb, end, hull)
     # IPOPT's solves (tol 1e-9) fix the times to ~1e-8 (normalized); the QP's to rounding
     xtol = 1e-8 if pb.solver == "ipopt" else 1e-10
-    s, solves = search(evaluate, s0, free, xtol=xtol, model=model) if free.any() else (s0, 1)
+    best = {} if best is None else best
+    # through free configurations at a limit, a search that fails takes a shorter budget
+    budget = _PINNED_EVALUATIONS if _pinned(pb, free).any() else 200
+    try:
+        s, solves = (
+            search(evaluate, s0, free, xtol=xtol, model=model, best=best, max_evaluations=budget)
+            if free.any()
+            else (s0, 1)
+        )
+    except NotConverged as exc:
+        snapped = _on_knots(pb, free, best.get("s")) if exc.status == "via_search" else None
+        if snapped is None:
+            raise
+        s1, on_knots = snapped
+        rest = free & ~on_knots
+        s, solves = search(evaluate, s1, rest, xtol=xtol, model=model) if rest.any() else (s1, 1)
+        solves = len(seen)  # the distinct solves of both searches
+        info["via_on_knots"] = np.flatnonzero(on_knots).tolist()
     x, mult, record, f = solve_at(s)
     info.update(seen[np.asarray(s, dtype=float).tobytes()][1])
     spent = [out[2] for out, _ in seen.values()]
@@ -649,6 +681,51 @@ def _solve_through(pb: _Problem, kind: str, end, q_end, bounds_, hull, vel, info
         record["iterations"] = sum(r["iterations"] for r in spent)
     info["via_solves"] = solves
     return x, mult, record, f, s
+
+
+#: The QP's free-time search budget [solves] through configurations at a joint limit
+#: (:func:`_pinned`), before :func:`_on_knots` puts them on knots; 200 otherwise. The searches
+#: of the via tests that converge take 5–20 solves.
+_PINNED_EVALUATIONS = 60
+
+
+def _pinned(pb: _Problem, free) -> np.ndarray:
+    """Return the mask (m,) of the QP's free configuration via points with a joint within _EDGE of a limit.
+
+    All False for IPOPT.
+    """
+    mask = np.zeros(len(pb.via), dtype=bool)
+    if pb.solver == "ipopt":
+        return mask
+    for i, v in enumerate(pb.asked):
+        if free[i] and v.kind == "q":
+            mask[i] = bool(np.any(np.minimum(v.value - pb.arm.lower, pb.arm.upper - v.value) <= _EDGE))
+    return mask
+
+
+def _on_knots(pb: _Problem, free, s) -> tuple[np.ndarray, np.ndarray] | None:
+    """Return (times s (m,), mask) with the free configurations at a joint limit moved onto knots, or None.
+
+    The QP's free-time search through a configuration via point with a joint within
+    :data:`_EDGE` of a limit: there the interval around the via point has its Bézier points
+    pinned to the limit unless the via point sits on a knot, and the cost V(s) has a valley
+    narrower than 0.1 h_s at every knot, 20–35 % deep, with walls of slope ~1e9 (the iiwa 14
+    through three such configurations 1e-6 rad from their limits, tests/via_edge.py
+    ``joint_case``: 200 solves without converging). Those via points (:func:`_pinned`) are put
+    on the knot nearest the least-cost times ``s`` of the failed search (normalized, (m,)), the
+    other free times searched again. None (the search's error stands) without such a via
+    point, without ``s``, for IPOPT, or when two of them would share a knot or come within
+    2 :data:`MIN_GAP` of a neighbour.
+    """
+    mask = _pinned(pb, free)
+    if s is None or not mask.any():
+        return None
+    N = pb.layout.intervals
+    out = np.array(s, dtype=float)
+    out[mask] = np.clip(np.round(out[mask] * N), 1, N - 1) / N
+    if np.min(np.diff(np.r_[0.0, out, 1.0])) < 2 * MIN_GAP:
+        return None
+    return out, mask
 
 
 def _newton_applies(pb: _Problem, kind: str, free) -> bool:
@@ -881,38 +958,22 @@ def _ik_configurations(pb: _Problem, failed: dict[int, str] | None = None) -> li
     Raises
     ------
     Unreachable, NotConverged
-        The forward pass's IK of an exact hand via point (tolerances 0) fails: no motion
+        The forward pass's IK of a hand via point fails (:func:`_forward_ik`) and the point
+        lies beyond the arm's proved reach by more than its tolerance (Unreachable,
+        :func:`_beyond_reach`); or, of an exact hand via point (tolerances 0): no motion
         passes through it (Unreachable: the IK proves that no in-limit configuration reaches
         it), or none was found (NotConverged); the message names the via point
         (:func:`_named`). A via point with a tolerance may be reached within it where its
         exact value is not: None, and the whole NLP decides (the failure recorded in
         ``failed``, {via index: the IK's message}, for :func:`_edge_hint`).
     """
-    from planner.ik import solve_numeric
-
-    def ik(v, q_seed):
-        if v.kind == "q":
-            return v.value
-        q = np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
-        return q if v.kind != "pose" else _off_the_limits(pb.arm, v.value, q_seed, q)
-
-    forward, q_seed = [], pb.q0
-    for i, v in enumerate(pb.via):
-        try:
-            q_seed = ik(v, q_seed)
-        except (Unreachable, NotConverged) as exc:
-            if v.tol == 0.0 and v.rot_tol == 0.0:
-                raise _named(exc, i, v) from exc
-            if failed is not None:
-                failed[i] = str(exc)
-            return None
-        except PlannerError:
-            return None
-        forward.append(q_seed)
+    forward = _forward_ik(pb, failed)
+    if forward is None:
+        return None
     backward = list(forward)
     try:
         for k in range(len(pb.via) - 2, -1, -1):
-            backward[k] = ik(pb.via[k], backward[k + 1])
+            backward[k] = _via_ik(pb, pb.via[k], backward[k + 1])
     except PlannerError:
         return None
     rate = np.ones(pb.arm.n) if pb.v_max is None else pb.v_max
@@ -932,6 +993,73 @@ def _ik_configurations(pb: _Problem, failed: dict[int, str] | None = None) -> li
     return paths[int(np.argmin(cost))][1:]
 
 
+def _via_ik(pb: _Problem, v: Via, q_seed: np.ndarray) -> np.ndarray:
+    """Return via point v's configuration: its own, or the IK of a hand point nearest q_seed.
+
+    As :func:`_ik_configurations` takes it (a pose's kept off the limits, :func:`_off_the_limits`).
+    """
+    from planner.ik import solve_numeric
+
+    if v.kind == "q":
+        return v.value
+    q = np.asarray(solve_numeric(pb.arm, v.value, q_seed), dtype=float)
+    return q if v.kind != "pose" else _off_the_limits(pb.arm, v.value, q_seed, q)
+
+
+def _forward_ik(pb: _Problem, failed: dict[int, str] | None = None) -> list[np.ndarray] | None:
+    """Return the forward pass of :func:`_ik_configurations` (each IK nearest the previous), or None.
+
+    Raises Unreachable naming a hand via point beyond the proved reach by more than its
+    tolerance (:func:`_beyond_reach`) or, of tolerance 0, whose IK proves it unreachable, and
+    NotConverged naming one of tolerance 0 whose IK found none; a failure of a via point with a
+    tolerance is recorded in ``failed`` and gives None, as does any other IK error.
+    """
+    forward, q_seed = [], pb.q0
+    for i, v in enumerate(pb.via):
+        try:
+            q_seed = _via_ik(pb, v, q_seed)
+        except (Unreachable, NotConverged) as exc:
+            beyond = _beyond_reach(pb.arm, i, v)
+            if beyond is not None:
+                raise beyond from exc
+            if v.tol == 0.0 and v.rot_tol == 0.0:
+                raise _named(exc, i, v) from exc
+            if failed is not None:
+                failed[i] = str(exc)
+            return None
+        except PlannerError:
+            return None
+        forward.append(q_seed)
+    return forward
+
+
+def _beyond_reach(arm, i: int, v: Via) -> Unreachable | None:
+    """Return Unreachable when hand via point i lies beyond the arm's proved reach by more than its tol.
+
+    ‖p_v − c‖ − tol > r for the ball (c, r) of :func:`planner.trajopt.reach.reach_bound`
+    (every in-limit hand position lies in it), p_v the via point's position; else None (also
+    for an arm without a bound). Asked only where the via point's IK failed (the bound of the
+    Panda takes ~2 s of branch and bound, once per arm).
+    """
+    from planner.trajopt.reach import reach_bound
+
+    bound = reach_bound(arm)
+    if bound is None:
+        return None
+    p = v.value if v.kind == "position" else v.value[:3, 3]
+    distance = float(np.linalg.norm(p - bound.centre))
+    if distance - v.tol <= bound.radius:
+        return None
+    within = f" (its tolerance {v.tol:g} m)" if v.tol > 0 else ""
+    return Unreachable(
+        f"via[{i}] ({v.describe()}) is out of reach of {arm.name}: its position is {distance:.9g} m "
+        f"from the shoulder point {np.round(bound.centre, 6).tolist()}{within}, farther than any "
+        f"in-limit configuration reaches ({bound.radius:.9g} m, proved by {bound.method} over the "
+        f"joint indices {list(bound.joints)}); move it {distance - v.tol - bound.radius:.3g} m closer",
+        index=i,
+    )
+
+
 def _named(exc: Unreachable | NotConverged, i: int, v: Via) -> Unreachable | NotConverged:
     """Return ``exc`` (the IK's failure on via point i) again, its message naming the via point."""
     message = f"via[{i}] ({v.describe()}) cannot be passed: its IK failed: {exc}"
@@ -943,14 +1071,32 @@ def _named(exc: Unreachable | NotConverged, i: int, v: Via) -> Unreachable | Not
 #: [rad] How near its limit a joint of a configuration via point is named by :func:`_edge_hint`.
 _EDGE = 1e-3
 
+#: [m] How near the arm's proved reach (:func:`planner.trajopt.reach.reach_bound`) a hand via
+#: point is named by :func:`_edge_hint`.
+_REACH_EDGE = 1e-3
+
+
+def _inside_reach(arm, v: Via) -> float | None:
+    """Return how far [m] hand via point v lies inside the arm's proved reach (r − ‖p_v − c‖), or None.
+
+    None for a configuration and for an arm without a bound.
+    """
+    from planner.trajopt.reach import reach_bound
+
+    if v.kind == "q" or (bound := reach_bound(arm)) is None:
+        return None
+    p = v.value if v.kind == "position" else v.value[:3, 3]
+    return bound.radius - float(np.linalg.norm(p - bound.centre))
+
 
 def _edge_hint(pb: _Problem, failed: dict[int, str]) -> str:
     """Return a clause naming the via points at the edge of the arm's range, or ''.
 
     Added to a solver's error through via points: the configurations with joints within
     :data:`_EDGE` of a limit (passed there only at rest in that joint: the rows are nearly
-    dependent on the limits', and the free-time search's gradient from their multipliers
-    unreliable), and the via points of tolerance whose exact value no IK reached (``failed``).
+    dependent on the limits', and the free-time search's cost stiff in the times), the hand
+    points within :data:`_REACH_EDGE` of the proved reach (:func:`_inside_reach`), and the via
+    points of tolerance whose exact value no IK reached (``failed``).
     """
     parts = []
     for i, v in enumerate(pb.asked):
@@ -962,6 +1108,11 @@ def _edge_hint(pb: _Problem, failed: dict[int, str]) -> str:
                     f"via[{i}] ({v.describe()}) holds joint(s) {close.tolist()} within "
                     f"{max(float(gap[close].max()), 0.0):.3g} rad of their limits"
                 )
+        elif (inside := _inside_reach(pb.arm, v)) is not None and inside <= _REACH_EDGE:
+            parts.append(
+                f"via[{i}] ({v.describe()}) lies {max(inside, 0.0):.3g} m inside the proved reach of "
+                f"{pb.arm.name} (a stretched arm, where the hand's rows are nearly singular)"
+            )
         if i in failed:
             parts.append(f"via[{i}] ({v.describe()}): no in-limit IK reaches its exact value ({failed[i]})")
     if not parts:
@@ -1044,17 +1195,23 @@ def _joint_guess(pb: _Problem, q_end, configurations):
     The guess of an IPOPT solve through via points when the reduced problem declines: every
     via point replaced by its configuration (:func:`_ik_configurations`), the same bounds and
     free times, the end fixed at ``q_end``. When that QP's time search fails, the QP once at
-    the free times :func:`_move_times` gives (its search started where v_max cannot hold).
-    None without configurations or when both fail (IPOPT then starts from the quintic to
-    q_end and the spread times).
+    the free times :func:`_move_times` gives (its search started where v_max cannot hold),
+    then once at the times of the least cost that search solved (a guess needs no optimal
+    times: through configurations next to a joint limit the search's cost is stiff in the
+    times and took its 200 solves without converging, the Panda's stretched elbow near its
+    limit among them). None without configurations or when all fail (IPOPT then starts from
+    the quintic to q_end and the spread times).
     """
     if configurations is None:
         return None
     layout, arm = pb.layout, pb.arm
     lb, ub = bounds(layout, arm, pb.q0, q_end, pb.duration, pb.v_max, pb.a_max, pb.j_max)
     hull = bezier_bounds(layout, arm, pb.q0, q_end)
-    times = [v.t for v in pb.via], _move_times(pb, q_end, configurations)
-    for given in times:
+    best: dict = {}  # the first search's least cost
+    times = [v.t for v in pb.via], _move_times(pb, q_end, configurations), None
+    for k, given in enumerate(times):
+        if k == 2 and "s" in best:
+            given = [float(t) for t in best["s"] * pb.duration]
         if given is None:
             continue
         via = tuple(
@@ -1063,7 +1220,9 @@ def _joint_guess(pb: _Problem, q_end, configurations):
         )
         joint = replace(pb, cost="joint", solver="qp", q_goal=q_end, target=None, kind="q", via=via)
         try:
-            x, _, _, _, s = _solve_through(joint, "q", q_end, q_end, (lb, ub), hull, None, {})
+            x, _, _, _, s = _solve_through(
+                joint, "q", q_end, q_end, (lb, ub), hull, None, {}, best=best if k == 0 else None
+            )
         except PlannerError:
             continue
         return x, s
@@ -1099,10 +1258,11 @@ def _move_times(pb: _Problem, q_end, configurations) -> list[float] | None:
     return [float(t) for t in out[1:-1]]
 
 
-def _via_report(pb: _Problem, sol: Solution, s, solver: str) -> list[dict]:
+def _via_report(pb: _Problem, sol: Solution, s, solver: str, on_knots=()) -> list[dict]:
     """Return each via point's achieved time and errors, checked (NotConverged beyond tolerance).
 
-    Per via: kind, t [s], free, tol, rot_tol, stop, error (max_j |q_j(t) − q_v,j| [rad] or
+    Per via: kind, t [s], free, on_knot (a free time put on a knot, :func:`_on_knots`: the
+    indices ``on_knots``), tol, rot_tol, stop, error (max_j |q_j(t) − q_v,j| [rad] or
     ‖p(q(t)) − p_v‖ [m]), rot_error [rad] (a pose: the angle of R_vᵀ R), speed and
     acceleration (a stop: max_j |q̇_j(t)| [rad/s], |q̈_j(t)| [rad/s²]), evaluated on the
     exact cubic; beyond tol (or 0) by more than :data:`~planner.trajopt.via.VIA_SLACK`, the
@@ -1113,6 +1273,8 @@ def _via_report(pb: _Problem, sol: Solution, s, solver: str) -> list[dict]:
     out = []
     for i, v in enumerate(pb.asked):  # the via points asked for, not those aimed at
         rec: dict[str, Any] = {"kind": v.kind, "t": float(times[i]), "free": v.t is None, "tol": v.tol}
+        if v.t is None:
+            rec["on_knot"] = i in on_knots
         rec["stop"] = v.stop
         if v.kind == "q":
             rec["error"] = float(np.max(np.abs(q[i] - v.value)))
@@ -1227,8 +1389,9 @@ def solve(
     record.pop("via_gradient", None)
     info.update(record)
     sol = _verified(pb, layout, x, end, record["solver"], info)
+    on_knots = info.pop("via_on_knots", [])
     if s is not None:
-        info["via"] = _via_report(pb, sol, s, record["solver"])
+        info["via"] = _via_report(pb, sol, s, record["solver"], on_knots)
     info["cost"] = f_opt / duration**5
     info["joint_jerk"] = sol.joint_cost
     info["multipliers"] = _multipliers(layout, mult, midpoint)
@@ -1357,8 +1520,12 @@ def min_jerk(
         ``via.LIMIT_CLEARANCE`` = 5e-7 rad at least that far inside the limits
         (:func:`planner.trajopt.via.aimed`; ``info["via"]`` reports the errors from the one
         asked for). A solver's error through via points names those at the edge of the arm's
-        range (joints within 1e-3 rad of a limit; a hand point of tolerance whose exact value
-        no IK reached).
+        range (joints within 1e-3 rad of a limit; a hand point within 1e-3 m of the proved
+        reach, :mod:`planner.trajopt.reach`; a hand point of tolerance whose exact value no IK
+        reached). With the joint cost, free configuration via points with a joint within
+        1e-3 rad of a limit are put on knots when the time search has not converged in 60
+        solves (the cost has a narrow valley at every knot there; ``info["via"]``'s
+        ``on_knot``), the other free times searched again.
     dt : float, optional
         Return samples every ≈ dt [s] of the exact piecewise cubic (T/round(T/dt)); dt in
         [``MIN_DT``, ``MAX_DT``] and T / dt + 1 ≤ ``MAX_SAMPLES``, checked before the solve.
@@ -1404,8 +1571,11 @@ def min_jerk(
         outside the limits or (0, T), out of order, or of the hand with a QP solver.
     Unreachable
         No in-limit configuration reaches the target (from the IK seed), or an exact hand
-        via point (tolerances 0; without a seed), the message naming it (``via[i]``, the
-        error's ``index``); where the IK finds none without proving it, NotConverged.
+        via point (tolerances 0; with a seed too), the message naming it (``via[i]``, the
+        error's ``index``); where the IK finds none without proving it, NotConverged. A hand
+        via point whose IK fails and which lies farther from the shoulder than the arm's
+        proved reach (:func:`planner.trajopt.reach.reach_bound`) by more than its tolerance
+        is Unreachable too, the message giving both distances.
     InfeasibleProblem
         The bounds cannot hold (e.g. a duration too short for v_max); ``status`` is the solver's.
     NotConverged
