@@ -57,6 +57,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.errors import InvalidInput
+from planner.kinematics.chain import revolute_frames
 
 __all__ = ["SelfMotion", "Tube", "lipschitz", "radius", "tube"]
 
@@ -109,17 +110,7 @@ def jacobians(arm, Q: np.ndarray) -> np.ndarray:
             pin.computeJointJacobians(model, data, Q[k])
             out[k] = pin.getJointJacobian(model, data, n, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         return out
-    R = np.broadcast_to(np.eye(3), (N, 3, 3)).copy()
-    o = np.zeros((N, 3))
-    axes, origins = np.empty((N, n, 3)), np.empty((N, n, 3))
-    for j, joint in enumerate(arm.joints):
-        o = o + R @ joint.placement[:3, 3]
-        R = R @ joint.placement[:3, :3]
-        u = joint.axis
-        axes[:, j], origins[:, j] = R @ u, o
-        K = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
-        c, s = np.cos(Q[:, j])[:, None, None], np.sin(Q[:, j])[:, None, None]
-        R = R @ (np.eye(3) + s * K + (1.0 - c) * (K @ K))
+    origins, axes, _, o = revolute_frames(arm, Q)
     J = np.empty((N, 6, n))
     J[:, :3] = np.swapaxes(np.cross(axes, o[:, None, :] - origins), 1, 2)
     J[:, 3:] = np.swapaxes(axes, 1, 2)

@@ -42,6 +42,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.kinematics.chain import revolute_frames
+
 __all__ = ["DROP", "GAP", "MAX_CELLS", "ReachBound", "reach_bound"]
 
 #: [m] The farthest a line of a leading or trailing joint may pass from the shoulder (or the tip
@@ -112,27 +114,10 @@ def reach_bound(arm) -> ReachBound | None:
     return out
 
 
-def _rodrigues(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
-    """Rotations (N, 3, 3) by ``angles`` (N,) [rad] about the unit ``axis`` (3,)."""
-    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
-
-
 def _chain(arm, Q: np.ndarray):
     """Forward kinematics of the batch Q (N, n): (tip (N, 3), joint origins (N, n, 3), axes (N, n, 3))."""
-    N = Q.shape[0]
-    R = np.broadcast_to(np.eye(3), (N, 3, 3))
-    t = np.zeros((N, 3))
-    origins, axes = np.zeros((N, arm.n, 3)), np.zeros((N, arm.n, 3))
-    for j, joint in enumerate(arm.joints):
-        P = np.asarray(joint.placement, dtype=float)
-        t = t + R @ P[:3, 3]
-        R = R @ P[:3, :3]
-        origins[:, j], axes[:, j] = t, R @ np.asarray(joint.axis, dtype=float)
-        R = R @ _rodrigues(np.asarray(joint.axis, dtype=float), Q[:, j])
-    tip = t + R @ np.asarray(arm.tip_placement, dtype=float)[:3, 3]
-    return tip, origins, axes
+    origins, axes, R, o = revolute_frames(arm, Q)
+    return o + R @ np.asarray(arm.tip_placement, dtype=float)[:3, 3], origins, axes
 
 
 def _line_distance(point: np.ndarray, origin: np.ndarray, axis: np.ndarray) -> float:
