@@ -1041,13 +1041,10 @@ def _beyond_reach(arm, i: int, v: Via) -> Unreachable | None:
     for an arm without a bound). Asked only where the via point's IK failed (the bound of the
     Panda takes ~2 s of branch and bound, once per arm).
     """
-    from planner.trajopt.reach import reach_bound
-
-    bound = reach_bound(arm)
-    if bound is None:
+    found = _from_shoulder(arm, v)
+    if found is None:
         return None
-    p = v.value if v.kind == "position" else v.value[:3, 3]
-    distance = float(np.linalg.norm(p - bound.centre))
+    bound, distance = found
     if distance - v.tol <= bound.radius:
         return None
     within = f" (its tolerance {v.tol:g} m)" if v.tol > 0 else ""
@@ -1076,17 +1073,26 @@ _EDGE = 1e-3
 _REACH_EDGE = 1e-3
 
 
-def _inside_reach(arm, v: Via) -> float | None:
-    """Return how far [m] hand via point v lies inside the arm's proved reach (r − ‖p_v − c‖), or None.
+def _from_shoulder(arm, v: Via):
+    """Return (the arm's ReachBound, ‖p_v − c‖ [m]) of hand via point v, or None.
 
-    None for a configuration and for an arm without a bound.
+    None for a configuration and for an arm without a bound (:func:`planner.trajopt.reach.reach_bound`).
     """
     from planner.trajopt.reach import reach_bound
 
     if v.kind == "q" or (bound := reach_bound(arm)) is None:
         return None
     p = v.value if v.kind == "position" else v.value[:3, 3]
-    return bound.radius - float(np.linalg.norm(p - bound.centre))
+    return bound, float(np.linalg.norm(p - bound.centre))
+
+
+def _inside_reach(arm, v: Via) -> float | None:
+    """Return how far [m] hand via point v lies inside the arm's proved reach (r − ‖p_v − c‖), or None.
+
+    None for a configuration and for an arm without a bound.
+    """
+    found = _from_shoulder(arm, v)
+    return None if found is None else found[0].radius - found[1]
 
 
 def _edge_hint(pb: _Problem, failed: dict[int, str]) -> str:
@@ -1208,10 +1214,14 @@ def _joint_guess(pb: _Problem, q_end, configurations):
     lb, ub = bounds(layout, arm, pb.q0, q_end, pb.duration, pb.v_max, pb.a_max, pb.j_max)
     hull = bezier_bounds(layout, arm, pb.q0, q_end)
     best: dict = {}  # the first search's least cost
-    times = [v.t for v in pb.via], _move_times(pb, q_end, configurations), None
-    for k, given in enumerate(times):
-        if k == 2 and "s" in best:
-            given = [float(t) for t in best["s"] * pb.duration]
+
+    def attempts():  # (times, the dict its search keeps its least cost in), lazily: best fills first
+        yield [v.t for v in pb.via], best
+        yield _move_times(pb, q_end, configurations), None
+        if "s" in best:
+            yield [float(t) for t in best["s"] * pb.duration], None
+
+    for given, kept in attempts():
         if given is None:
             continue
         via = tuple(
@@ -1220,9 +1230,7 @@ def _joint_guess(pb: _Problem, q_end, configurations):
         )
         joint = replace(pb, cost="joint", solver="qp", q_goal=q_end, target=None, kind="q", via=via)
         try:
-            x, _, _, _, s = _solve_through(
-                joint, "q", q_end, q_end, (lb, ub), hull, None, {}, best=best if k == 0 else None
-            )
+            x, _, _, _, s = _solve_through(joint, "q", q_end, q_end, (lb, ub), hull, None, {}, best=kept)
         except PlannerError:
             continue
         return x, s
