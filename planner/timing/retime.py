@@ -753,8 +753,8 @@ def _toppra_class():
             out = self.solver_wrapper.solve_stagewise_optim(i, None, g, x_min, x_max, x_next_min, x_next_max)
             if not (math.isnan(out[0]) or math.isnan(out[1])):
                 return out[0], out[1]
-            rows = self._stage_rows(i)
-            return _highs_stage(rows, g, (x_min, x_max), (x_next_min, x_next_max), self._deltas[i])
+            rows, delta = self._stage_rows(i), float(self.solver_wrapper.get_deltas()[i])
+            return _highs_stage(rows, g, (x_min, x_max), (x_next_min, x_next_max), delta)
 
         def _stage_rows(self, i: int) -> tuple[np.ndarray, np.ndarray]:
             """Return stage i's rows (A (m, 2), b (m,)) over (u, x) from the wrapper's canonical params."""
@@ -777,7 +777,6 @@ def _toppra_class():
             (3.2 → 1.3 ms a solve on 120 segments).
             """
             wrapper, N = self.solver_wrapper, self._N
-            self._deltas = wrapper.get_deltas()
             solve, nan = self._stage, math.nan
             up = np.zeros(wrapper.get_no_vars())
             up[0], up[1] = 1e-9, -1.0
@@ -795,7 +794,7 @@ def _toppra_class():
                 K[i, 1] = high = upper
             if SMALL < K[0, 0] or K[0, 1] + SMALL < 0.0:  # x_0 = 0 is not controllable
                 return None
-            deltas = self._deltas
+            deltas = wrapper.get_deltas()
             xs = np.zeros(N + 1)
             forward = np.zeros(wrapper.get_no_vars())
             forward[1] = -1.0
@@ -963,7 +962,7 @@ def _solve(
                 raise
             break  # toppra fails on a refined grid: the best grid solved stands
         errors = _segment_errors(spline, grid, sd, v_max, a_max)
-        dilated = float(np.sum(_segment_steps(grid, sd))) * max(1.0, float(np.max(errors.ratios)))
+        dilated = _dilated_time(grid, sd, errors)
         if best is None or dilated < best_time:
             best, best_time = (grid, sd, errors, x), dilated
         # the first grid's overshoot is dilated away when small, a refined grid's only when tiny
@@ -1017,10 +1016,15 @@ def _repaired(
             break  # pragma: no cover - lower limits near a timing that met the others
         solves += 1
         errors = _segment_errors(spline, grid, sd, v_max, a_max)
-        dilated = float(np.sum(_segment_steps(grid, sd))) * max(1.0, float(np.max(errors.ratios)))
+        dilated = _dilated_time(grid, sd, errors)
         if dilated < best_time:
             best, best_time = _Solved(grid, sd, errors.ratios, solves, cap, alpha), dilated
     return best._replace(solves=solves)
+
+
+def _dilated_time(grid: np.ndarray, sd: np.ndarray, errors: _Errors) -> float:
+    """Return the timing's duration [s] once dilated by its largest predicted overshoot (≥ 1)."""
+    return float(np.sum(_segment_steps(grid, sd))) * max(1.0, float(np.max(errors.ratios)))
 
 
 def _segment_steps(grid: np.ndarray, sd: np.ndarray) -> np.ndarray:
