@@ -1478,19 +1478,7 @@ class NearIK:
             for z in pair_landings(search, x, pairs, senses, lo, hi, spacing=h):
                 landed.append((_dist(z, ref, w), z, groups, h))
         solved = sorted(self._solve_landings(T, search, landed, ref, w), key=lambda c: c[0])
-        out: list[np.ndarray] = []
-        starts: list[np.ndarray] = []
-        for _d, p, F in solved:
-            if any(np.abs(p - o).max() <= 1e-6 for o in starts):
-                continue
-            starts.append(p)
-            p = slide(search, p, ref, wv, F, lo, hi, tol=0.1 * POSE_TOL)
-            p = self._polisher.descend(T, p, ref, weights=w, tol=_POLISHED_TOL, singular=True)
-            if self._passes(T, p[None])[0]:
-                out.append(p)
-            if len(starts) >= _REDUCED_SLIDES:
-                break
-        return out
+        return self._slid(T, search, solved, ref, w, wv)
 
     def _reduced(
         self, T: np.ndarray, ref: np.ndarray, w, members: list[np.ndarray], *, bar: float = math.inf
@@ -1536,14 +1524,25 @@ class NearIK:
         bar = min([bar] + [c[0] for c in solved])
         solved += self._bound_solutions(search, families, ref, w, rng, bar=bar)
         solved.sort(key=lambda c: c[0])
-        out: list[np.ndarray] = []
         sheets: list[np.ndarray] = []
+        return self._slid(T, search, solved, ref, w, wv, sheets=sheets), sheets
+
+    def _slid(self, T: np.ndarray, search, solved: list, ref: np.ndarray, w, wv, *, sheets=None) -> list:
+        """Return the nearest :data:`_REDUCED_SLIDES` distinct of ``solved`` slid, descended, checked.
+
+        ``solved``: (distance, q, F) sorted by distance, F the reduced iteration's free set (None:
+        not slid, descended only). Each is slid along its solution curve (:func:`slide`),
+        descended and kept where it passes the check; where ``sheets`` is a list, a solution at
+        which the solutions are a sheet (:meth:`_sheet`) is also flat-descended into it (kept
+        there where it passes).
+        """
+        out: list[np.ndarray] = []
         starts: list[np.ndarray] = []
-        for _d, p, F in solved:  # the nearest few distinct ones slid along their curves
+        for _d, p, F in solved:
             if any(np.abs(p - o).max() <= 1e-6 for o in starts):
                 continue
             starts.append(p)
-            if F is not None and self._sheet(search, p):
+            if sheets is not None and F is not None and self._sheet(search, p):
                 flat = self._flattened(T, p, ref, w)
                 sheets += [flat] if self._passes(T, flat[None])[0] else []
             if F is not None:
@@ -1553,7 +1552,7 @@ class NearIK:
                 out.append(p)
             if len(starts) >= _REDUCED_SLIDES:
                 break
-        return out, sheets
+        return out
 
     @staticmethod
     def _sheet(search, q: np.ndarray) -> bool:
