@@ -7,7 +7,7 @@ gradients. This package sits beside :mod:`planner.robots` and imports none of ``
 ``control`` or ``trajopt``: they call down into it.
 """
 
-from planner.collision.attached import attach
+from planner.collision.attached import attach, supports
 from planner.collision.bodies import ArmGeometry, Body, SphereProxy
 from planner.collision.certificate import Certificate, certify
 from planner.collision.cover import Protrusion, protrusion, prove_cover
@@ -24,6 +24,7 @@ __all__ = [
     "SphereProxy",
     "ArmGeometry",
     "attach",
+    "supports",
     "GeometrySource",
     "load_geometry",
     "read_mesh",

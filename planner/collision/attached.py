@@ -13,11 +13,19 @@ same proof as the arm's own spheres) and appended to the arm's proxy. The pairs 
 are never checked: the bodies on joint n (the hand and what is fixed to it, e.g. the fingers
 of a URDF whose finger joints are fixed) share its frame and are skipped as every same-frame
 pair is, and ``allowed`` names further bodies (e.g. fingers on joints of their own).
+
+An object grasped off a table rests on it: at the grasp (and at the release) its distance to
+its **supports** is 0, so no leg that starts or ends there can be certified with the pair
+checked. :func:`supports` names them (the scene objects within :data:`SUPPORT_GAP` of the
+object at a hand pose), for the caller to leave the pairs object–support unchecked on the leg
+that lifts it off (and the one that sets it down) only, as MoveIt's pick-and-place stages do.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import math
 
 import numpy as np
 
@@ -27,12 +35,15 @@ from planner.collision.proxy import fit_proxy
 from planner.collision.shapes import Shape
 from planner.errors import InvalidInput
 
-__all__ = ["ATTACHED_BUDGET", "attach"]
+__all__ = ["ATTACHED_BUDGET", "SUPPORT_GAP", "attach", "shapes_distance", "supports"]
 
 #: Most fitted proxy spheres of a held object. Few, so that the fit takes about a second (a
 #: budget of 12–24 took 6–9 s for a can, for a 2 mm tighter proxy): the proxy only guides the
 #: optimizer and screens; the exact shape decides every verdict and the certificate.
 ATTACHED_BUDGET = 8
+#: [m] A scene object this near a grasped object (or penetrated by it) is one it rests on: a
+#: millimetre, the rounding of a scene written to the millimetre.
+SUPPORT_GAP = 1e-3
 
 
 def attach(arm, shapes, *, name: str = "grasped", pose=None, allowed=(), budget: int = ATTACHED_BUDGET):
@@ -102,3 +113,36 @@ def attach(arm, shapes, *, name: str = "grasped", pose=None, allowed=(), budget:
     disabled = set(geometry.disabled) | {frozenset((name, a)) for a in allowed}
     held = ArmGeometry((*geometry.bodies, body), frozenset(disabled), joined, geometry.source)
     return arm.with_geometry(held)
+
+
+def shapes_distance(a, b) -> float:
+    """Return the least coal distance [m] between shapes ``a`` and ``b`` (each posed in one frame).
+
+    Negative in penetration (minus the depth, for convex pairs); inf when either is empty. Within
+    coal's GJK tolerance (1e-6 m) of the exact distance: a positive gap below it is returned as 0.
+    """
+    import coal
+
+    from planner.collision.exact import coal_geometry
+
+    def placed(shape: Shape):
+        return coal_geometry(shape), coal.Transform3s(shape.pose[:3, :3], shape.pose[:3, 3])
+
+    request, result = coal.DistanceRequest(), coal.DistanceResult()
+    best = math.inf
+    for (ga, ta), (gb, tb) in itertools.product([placed(s) for s in a], [placed(s) for s in b]):
+        result.clear()
+        best = min(best, coal.distance(ga, ta, gb, tb, request, result))
+    return best
+
+
+def supports(shapes, scene, *, exclude: str = "", gap: float = SUPPORT_GAP) -> tuple[str, ...]:
+    """Return the names of the scene objects an object rests on: within ``gap`` [m] of it.
+
+    ``shapes`` are the object's shapes posed in the base frame [m], ``scene`` a
+    :class:`~planner.collision.Scene` (the object itself, named ``exclude``, left out). The
+    distance is :func:`shapes_distance` (negative in penetration), so an object sunk into its
+    support is on it too. In the scene's order.
+    """
+    others = (o for o in scene.objects if o.name != exclude)
+    return tuple(o.name for o in others if shapes_distance(shapes, o.shapes) <= gap)

@@ -536,7 +536,10 @@ def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | 
       arm carrying the object (:func:`planner.collision.attached.attach`: exact shapes and
       proved proxy spheres on the last joint, the pairs object–hand not checked), the object
       removed from the scene; after the release, the object left at the place pose in the
-      scene, the pairs object–hand not checked on the leg out of the release.
+      scene, the pairs object–hand not checked on the leg out of the release. Where the object
+      rests on scene objects at the grasp (the release), the pairs object–support are also
+      not checked on the grasp → lift (pre-place → release) leg, and checked by samples
+      instead (:func:`_check_contacts`; ``info["unchecked_contacts"]``).
 
     Returns the ``planned`` row's trajectory, or None (no ``planned`` row) when the target
     or a via point is a hand position without orientation (``plan`` takes configurations and
@@ -552,7 +555,9 @@ def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | 
     if task.target.shape == (3,) or any(v.kind == "position" for v in task.via):
         return None  # plan's goal IK needs poses
     via = [Via.hand(v.value, stop=True) if v.hand_kind else Via.joint(v.value, stop=True) for v in task.via]
-    scenes = [scene] * (len(via) + 1) if task.grasp is None else _grasp_scenes(arm, scene, task)
+    scenes, unchecked = (
+        ([scene] * (len(via) + 1), {}) if task.grasp is None else _grasp_scenes(arm, scene, task)
+    )
     try:
         traj = plan(
             arm,
@@ -566,11 +571,58 @@ def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | 
         )
     except PlannerError as exc:
         raise _named(problem, task, scenes, exc) from None
+    if unchecked:
+        _check_contacts(problem, task, traj, unchecked)
     info = dict(traj.info)
     info["via"] = [{"t": leg["end_time"]} for leg in info["legs"][:-1]]
+    if unchecked:
+        info["unchecked_contacts"] = unchecked
     return Trajectory(
         traj.t, traj.q, qd=traj.qd, qdd=traj.qdd, arm=arm, info=info, extras=traj.extras, cubic=traj.cubic
     )
+
+
+#: Samples per leg of :func:`_check_contacts` (and the leg's ends).
+CONTACT_SAMPLES = 400
+#: [m] How much deeper than at its contact the object may come into a support it leaves or
+#: reaches: coal's tolerance (a positive gap below 1e-6 m is returned as 0).
+CONTACT_SLACK = 1e-6
+
+
+def _check_contacts(problem: Problem, task: Task, traj: Trajectory, unchecked: dict) -> None:
+    """Check the lift and setting-down legs, where the pairs object–support are not certified.
+
+    On each such leg (:func:`_grasp_scenes`), at :data:`CONTACT_SAMPLES` + 1 evenly spaced times
+    (its ends included), the object placed at the hand's pose fk(q(t)) keeps its exact distance to each
+    support ≥ min(d₀, 0) − :data:`CONTACT_SLACK`, d₀ its distance at the contact (the grasp or
+    the release): it leaves or reaches the support without going into it. Sampled, not proved
+    (the other pairs of the leg are certified). Raises NotConverged naming the leg, the support,
+    the deepest sample's depth and its time.
+    """
+    from planner.collision.attached import shapes_distance
+
+    grasp = task.grasp
+    scene = problem.scene
+    assert grasp is not None and scene is not None  # unchecked contacts come from a grasp in a scene
+    pick, place, _approach, _lift = _pick_legs(task)
+    legs, arm = traj.info["legs"], problem.arm
+    for key, leg, contact, what in (
+        ("lift", pick + 1, grasp.pick, "lift"),
+        ("set_down", place, grasp.place, "set-down"),
+    ):
+        for name in unchecked.get(key, ()):
+            support = scene[name].shapes
+            d0 = shapes_distance([s.placed(contact) for s in grasp.shapes], support)
+            t = np.linspace(legs[leg]["start_time"], legs[leg]["end_time"], CONTACT_SAMPLES + 1)
+            hands = [arm.fk(q) for q in traj.at(t)[0]]
+            d = np.array([shapes_distance([s.placed(T) for s in grasp.shapes], support) for T in hands])
+            k = int(np.argmin(d))
+            if d[k] < min(d0, 0.0) - CONTACT_SLACK:
+                raise NotConverged(
+                    f"{problem.path}: the planned row ([scene]): the {what} leg takes {grasp.name} "
+                    f"{-d[k]:.3g} m into {name} at t = {t[k]:.4g} s (that pair is not certified there)",
+                    status="contact_violated",
+                )
 
 
 #: The points of a pick-and-place in order (those of offset 0 left out) and their keys.
@@ -587,12 +639,7 @@ def _point_names(task: Task) -> list[tuple[str, str]]:
     """Return (what, key) of each via point of ``task`` and of its target, in the motion's order."""
     if task.kind != "pick_place":
         return [(f"via point {i}", f"via[{i}]") for i in range(len(task.via))] + [("the target", "target")]
-    grasp = task.grasp
-    assert grasp is not None  # a pick-and-place has one
-    times = [v.t for v in task.via]
-    pick, place = times.index(grasp.t_pick), times.index(grasp.t_place)
-    approach = pick == 1  # the pre-grasp before the grasp, the pre-place before the release
-    lift = place - pick - 1 - approach == 1
+    pick, place, approach, lift = _pick_legs(task)
     chosen = [_PICK_POINTS[i] for i, kept in enumerate((approach, True, lift, approach, True)) if kept]
     return [(f"{what} (via point {i})", key) for i, (what, key) in enumerate(chosen)] + [
         ("the final retreat", "pick_place.place")
@@ -621,21 +668,95 @@ def _named(problem: Problem, task: Task, scenes: list, exc: PlannerError) -> Pla
         try:
             goal_configurations(model, problem.q0, target)
         except Unreachable as why:
-            return Unreachable(f"{problem.path}: key '{key}': the planned row ([scene]): {what}: {why}")
+            hint = _contact_hint(task, scenes)
+            return Unreachable(f"{problem.path}: key '{key}': the planned row ([scene]): {what}: {why}{hint}")
     named = copy.copy(exc)  # its class and attributes (status, solver), the message prefixed
-    named.args = (f"{problem.path}: the planned row ([scene]): {exc}",)
+    named.args = (f"{problem.path}: the planned row ([scene]): {exc}{_contact_hint(task, scenes)}",)
     return named
 
 
-def _grasp_scenes(arm, scene, task: Task) -> list:
-    """Return each leg's scene or CollisionModel of a pick-and-place (:func:`plan_task`)."""
+def _contact_hint(task: Task, scenes: list) -> str:
+    """Return a hint for a planned-row failure of a pick-and-place whose object rests on a support, or "".
+
+    Where the grasp or the release has no leg of its own along the approach axis (retreat or
+    approach 0) and the object rests on a support there (:func:`_support_pairs`), the pair
+    object–support stays checked on the leg from or to that contact, which can then seldom be
+    certified (the clearance there is ≤ :data:`~planner.collision.attached.SUPPORT_GAP`, often
+    0): the hint names the field that gives the contact its own leg.
+    """
+    grasp = task.grasp
+    if grasp is None:
+        return ""
+    from planner.collision.attached import supports
+
+    _pick, _place, approach, lift = _pick_legs(task)
+    free = scenes[-1]  # after the release: the object at the place, the rest of the scene
+    free = free.without(grasp.name) if grasp.name in free else free
+    hints = []
+    for leg, hand, what, key in (
+        (lift, grasp.pick, "grasp", "retreat"),
+        (approach, grasp.place, "release", "approach"),
+    ):
+        resting = [] if leg else supports([s.placed(hand) for s in grasp.shapes], free, exclude=grasp.name)
+        if resting:
+            hints.append(
+                f"{grasp.name} rests on {', '.join(resting)} at the {what}: give pick_place.{key} > 0"
+            )
+    if not hints:
+        return ""
+    return f" ({'; '.join(hints)}: the leg along the approach axis on which that contact is not checked)"
+
+
+def _pick_legs(task: Task) -> tuple[int, int, bool, bool]:
+    """Return (pick, place, approach, lift) of a pick-and-place: the grasp's and the release's via indices.
+
+    ``approach``: a pre-grasp and a pre-place point precede them (approach > 0); ``lift``: a
+    lift point follows the grasp (retreat > 0). Leg i of the motion ends at via point i.
+    """
+    grasp = task.grasp
+    assert grasp is not None  # a pick-and-place has one
+    times = [v.t for v in task.via]
+    pick, place = times.index(grasp.t_pick), times.index(grasp.t_place)
+    approach = pick == 1  # the pre-grasp before the grasp, the pre-place before the release
+    lift = place - pick - 1 - approach == 1
+    return pick, place, approach, lift
+
+
+def _support_pairs(task: Task, free) -> tuple[set[tuple[str, str]], set[tuple[str, str]]]:
+    """Return the pairs (object, support) left unchecked on the lift leg and on the setting-down leg.
+
+    The supports (:func:`planner.collision.attached.supports`) are the objects of ``free``
+    (the scene without the grasped object) the object rests on at the grasp, and at the
+    release, each pair unchecked only on the leg that leaves or reaches that contact along the
+    approach axis: the grasp → lift leg (retreat > 0), the pre-place → release leg
+    (approach > 0). Without that leg (offset 0) the pairs stay checked, and a plan from or to
+    the contact fails with the contact named (:func:`_named`).
+    """
+    from planner.collision.attached import supports
+
+    grasp = task.grasp
+    assert grasp is not None  # a pick-and-place has one
+    _pick, _place, approach, lift = _pick_legs(task)
+    out = []
+    for leg, hand in ((lift, grasp.pick), (approach, grasp.place)):
+        resting = supports([s.placed(hand) for s in grasp.shapes], free, exclude=grasp.name) if leg else ()
+        out.append({(grasp.name, name) for name in resting})
+    return out[0], out[1]
+
+
+def _grasp_scenes(arm, scene, task: Task) -> tuple[list, dict]:
+    """Return each leg's scene or CollisionModel of a pick-and-place (:func:`plan_task`), and its contacts.
+
+    The contacts: {"lift": [support names], "set_down": [...]}, the pairs object–support left
+    unchecked on the lift leg and on the setting-down leg (:func:`_support_pairs`; keys with
+    none left out).
+    """
     from planner.collision import CollisionModel, Scene
     from planner.collision.attached import attach
 
     grasp = task.grasp
     assert grasp is not None  # the caller's branch
-    times = [v.t for v in task.via]
-    pick, place = times.index(grasp.t_pick), times.index(grasp.t_place)
+    pick, place, approach, lift = _pick_legs(task)
     hand = [b.name for b in arm.geometry.bodies if b.joint == arm.n]
     touching = {(b, grasp.name) for b in hand}
     before = scene
@@ -644,17 +765,29 @@ def _grasp_scenes(arm, scene, task: Task) -> list:
     left = tuple(dataclasses.replace(s, pose=grasp.place @ s.pose) for s in grasp.shapes)
     after = free.with_object(grasp.name, left)
     out_of = Scene(after.objects, allowed=after.allowed | touching)
-    held = CollisionModel(attach(arm, grasp.shapes, name=grasp.name), free)
+    carrying = attach(arm, grasp.shapes, name=grasp.name)
+    held = CollisionModel(carrying, free)
+    lifted, lowered = _support_pairs(task, free)
+    # the lift off the supports and the setting down on them: those pairs unchecked there only
+    lifting = CollisionModel(carrying, Scene(free.objects, allowed=free.allowed | lifted)) if lifted else held
+    lowering = (
+        CollisionModel(carrying, Scene(free.objects, allowed=free.allowed | lowered)) if lowered else held
+    )
     scenes = []
     for i in range(len(task.via) + 1):  # leg i ends at via[i] (the last at the target)
         if i < pick:
             scenes.append(before)
         elif i == pick:
             scenes.append(into)
+        elif i == pick + 1 and lift:
+            scenes.append(lifting)
+        elif i == place and approach:
+            scenes.append(lowering)
         elif i <= place:
             scenes.append(held)
         elif i == place + 1:
             scenes.append(out_of)
         else:
             scenes.append(after)
-    return scenes
+    contacts = {"lift": sorted(b for _, b in lifted), "set_down": sorted(b for _, b in lowered)}
+    return scenes, {key: names for key, names in contacts.items() if names}
