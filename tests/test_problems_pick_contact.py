@@ -168,3 +168,21 @@ def test_a_lift_leg_that_goes_into_the_support_is_refused(tmp_path):
     reported = float(re.search(r"takes Can1 (\S+) m", str(why.value)).group(1))
     assert reported == pytest.approx(depth, rel=2e-3)  # printed to 3 digits
     _check_contacts(problem, task, fake, {"set_down": []})  # nothing unchecked: nothing to say
+
+
+@pytest.mark.parametrize(
+    ("args", "phrase"),
+    [
+        (("not shapes", Scene([])), "shapes must be a list"),
+        (([Shape.box(1.0, 1.0, 1.0)], "scene"), "a planner.collision.Scene"),
+        (([Shape.box(1.0, 1.0, 1.0)], Scene([]), np.nan), "gap"),
+        (([Shape.box(1.0, 1.0, 1.0)], Scene([]), "1"), "gap"),
+        (([Shape.box(1.0, 1.0, 1.0)], Scene([]), -1e-3), "gap"),
+    ],
+)
+def test_supports_refuses_bad_arguments(args, phrase):
+    from planner.errors import InvalidInput
+
+    shapes, scene, *gap = args
+    with pytest.raises(InvalidInput, match=phrase):
+        supports(shapes, scene, **({"gap": gap[0]} if gap else {}))

@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from planner._checks import as_label, as_pose, check_count
+from planner._checks import MAX_LENGTH, as_label, as_pose, check_count, check_instance, check_number, show
 from planner.collision.bodies import ArmGeometry, Body, SphereProxy
 from planner.collision.proxy import fit_proxy
 from planner.collision.shapes import Shape
@@ -142,7 +142,16 @@ def supports(shapes, scene, *, exclude: str = "", gap: float = SUPPORT_GAP) -> t
     ``shapes`` are the object's shapes posed in the base frame [m], ``scene`` a
     :class:`~planner.collision.Scene` (the object itself, named ``exclude``, left out). The
     distance is :func:`shapes_distance` (negative in penetration), so an object sunk into its
-    support is on it too. In the scene's order.
+    support is on it too. In the scene's order. Raises InvalidInput for shapes that are not
+    :class:`~planner.collision.Shape` objects, a scene that is not a Scene, or a gap outside
+    [0, 100] m.
     """
+    from planner.collision.scene import Scene
+
+    shapes = tuple(shapes) if isinstance(shapes, (list, tuple)) else shapes
+    if not isinstance(shapes, tuple) or not all(isinstance(s, Shape) for s in shapes):
+        raise InvalidInput(f"supports: shapes must be a list of planner.collision.Shape, got {show(shapes)}")
+    check_instance(scene, "supports: scene", Scene, "a planner.collision.Scene")
+    gap = check_number(gap, "supports: gap [m]", min=0.0, max=MAX_LENGTH)
     others = (o for o in scene.objects if o.name != exclude)
     return tuple(o.name for o in others if shapes_distance(shapes, o.shapes) <= gap)
