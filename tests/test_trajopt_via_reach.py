@@ -1,4 +1,4 @@
-"""The proved reach bound (planner/trajopt/reach.py), and hand via points beyond it refused as Unreachable.
+"""The proved reach bound (planner/kinematics/reach.py), and hand via points beyond it refused as Unreachable.
 
 Truths computed here, independently of the bound: the farthest in-limit hand position from its
 centre by bounded maximization from 41 starts (via_edge.farthest, a lower bound of the true
@@ -34,7 +34,7 @@ def _rounded_iiwa(tmp_path, digits, offsets=None):
 
 @pytest.mark.parametrize("name", ARMS)
 def test_the_bound_holds_the_farthest_hand_and_is_tight_on_the_exact_arms(name):
-    from planner.trajopt.reach import reach_bound
+    from planner.kinematics.reach import reach_bound
 
     arm = arm_of(name)
     bound = reach_bound(arm)
@@ -45,7 +45,7 @@ def test_the_bound_holds_the_farthest_hand_and_is_tight_on_the_exact_arms(name):
 
 
 def test_the_bound_holds_on_a_rounded_urdf_within_its_stated_slack(tmp_path):
-    from planner.trajopt.reach import reach_bound
+    from planner.kinematics.reach import reach_bound
 
     arm = _rounded_iiwa(tmp_path, 4)
     bound = reach_bound(arm)
@@ -57,7 +57,7 @@ def test_the_bound_holds_on_a_rounded_urdf_within_its_stated_slack(tmp_path):
 @pytest.mark.slow
 def test_the_bound_holds_on_an_arm_of_no_structure(tmp_path):
     """Every joint origin moved by up to 1 cm: no axis meets the shoulder, the search runs to its budget."""
-    from planner.trajopt.reach import MAX_CELLS, reach_bound
+    from planner.kinematics.reach import MAX_CELLS, reach_bound
 
     arm = _rounded_iiwa(tmp_path, None, np.random.default_rng(1).uniform(-0.01, 0.01, (7, 3)))
     bound = reach_bound(arm)
@@ -70,7 +70,7 @@ def test_the_bound_holds_on_an_arm_of_no_structure(tmp_path):
 @settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(seed=st.integers(0, 2**32 - 1))
 def test_no_in_limit_configuration_leaves_the_ball(name, seed):
-    from planner.trajopt.reach import reach_bound
+    from planner.kinematics.reach import reach_bound
 
     arm = arm_of(name)
     bound = reach_bound(arm)

@@ -35,8 +35,9 @@ checked with Pinocchio's forward kinematics before it is returned.
 
 A failed search is diagnosed only with a proof: :class:`~planner.errors.Unreachable` when
 the target position lies farther from the first joint than the sum of the link lengths
-(:func:`_reach_bound`), or when a branch-and-bound over the joint limits excludes the
-target (:func:`_certified_unreachable`); otherwise :class:`~planner.errors.NotConverged`
+(:func:`_reach_bound`, before any search), farther from the shoulder than the arm's proved
+reach ball (:func:`_beyond_reach`), or when a branch-and-bound over the joint limits excludes
+the target (:func:`_certified_unreachable`); otherwise :class:`~planner.errors.NotConverged`
 (e.g. a stall near a singularity, which proves nothing).
 
 For a pose target on an arm with a closed form (ARMAR-, Panda- or SRS-like, recognized by
@@ -118,6 +119,32 @@ def _reach_bound(arm) -> tuple[np.ndarray, float]:
     r += float(np.linalg.norm(arm.tip_placement[:3, 3]))
     r += sum(max(abs(arm.lower[j]), abs(arm.upper[j])) for j, jt in enumerate(arm.joints) if not jt.revolute)
     return o, r
+
+
+def _beyond_reach(arm, p: np.ndarray, kind: str) -> str | None:
+    """Return the proof that position p (3,) [m] is out of the arm's reach, or None.
+
+    The proved ball ‖p(q) − c‖ ≤ r of every in-limit hand position about the shoulder c
+    (:func:`planner.kinematics.reach.reach_bound`: the triangle inequality along the links, or
+    a branch and bound over the middle joints; computed once per arm, 0.5–2.5 s), tighter than
+    :func:`_reach_bound`'s sum of the link lengths: p beyond it is reached by no configuration
+    within the limits. None for p within it, or an arm without the bound (a prismatic joint).
+    """
+    from planner.kinematics.reach import reach_bound
+
+    bound = reach_bound(arm)
+    if bound is None:
+        return None
+    distance = math.dist(p.tolist(), bound.centre.tolist())
+    if distance <= bound.radius:
+        return None
+    centre = ", ".join(f"{x:.4g}" for x in bound.centre)
+    return (
+        f"the target {kind} is out of reach of {arm.name}: its position is {distance:.6g} m from the "
+        f"shoulder [{centre}] m, farther than any configuration within the joint limits reaches "
+        f"({bound.radius:.6g} m, proved by the {bound.method} bound of planner.kinematics.reach); "
+        "move the target into the workspace"
+    )
 
 
 def _lipschitz(arm) -> tuple[np.ndarray, np.ndarray]:
@@ -392,8 +419,9 @@ def solve_numeric(
         bool); the message names the argument and the rule.
     Unreachable
         Only with a proof: the target position is farther from the first joint than
-        the sum of the link lengths (:func:`_reach_bound`), or a branch-and-bound over
-        the joint limits excludes the target (:func:`_certified_unreachable`, with ``certify``); the
+        the sum of the link lengths (:func:`_reach_bound`), or, with ``certify``, farther from
+        the shoulder than the arm's proved reach (:func:`_beyond_reach`), or a branch-and-bound
+        over the joint limits excludes the target (:func:`_certified_unreachable`); the
         message says which, and which joints a solution without limits violates. Or the
         closed form's: passed on when it carries a proof (``proved``), else only when the
         search from q0 and up to 8 random starts finds no solution either.
@@ -475,6 +503,8 @@ def solve_numeric(
             return _verified(prob, q, tol)
     if verdict is not None:
         raise verdict
+    if certify and (beyond := _beyond_reach(arm, prob.p_target, kind)) is not None:
+        raise Unreachable(beyond)
     if certify and _certified_unreachable(prob):
         outside = (
             f"; without limits it is reached with {over}: the target is reachable only outside "

@@ -1036,7 +1036,7 @@ def _forward_ik(pb: _Problem, failed: dict[int, str] | None = None) -> list[np.n
 def _beyond_reach(arm, i: int, v: Via) -> Unreachable | None:
     """Return Unreachable when hand via point i lies beyond the arm's proved reach by more than its tol.
 
-    ‖p_v − c‖ − tol > r for the ball (c, r) of :func:`planner.trajopt.reach.reach_bound`
+    ‖p_v − c‖ − tol > r for the ball (c, r) of :func:`planner.kinematics.reach.reach_bound`
     (every in-limit hand position lies in it), p_v the via point's position; else None (also
     for an arm without a bound). Asked only where the via point's IK failed (the bound of the
     Panda takes ~2 s of branch and bound, once per arm).
@@ -1068,7 +1068,7 @@ def _named(exc: Unreachable | NotConverged, i: int, v: Via) -> Unreachable | Not
 #: [rad] How near its limit a joint of a configuration via point is named by :func:`_edge_hint`.
 _EDGE = 1e-3
 
-#: [m] How near the arm's proved reach (:func:`planner.trajopt.reach.reach_bound`) a hand via
+#: [m] How near the arm's proved reach (:func:`planner.kinematics.reach.reach_bound`) a hand via
 #: point is named by :func:`_edge_hint`.
 _REACH_EDGE = 1e-3
 
@@ -1076,9 +1076,9 @@ _REACH_EDGE = 1e-3
 def _from_shoulder(arm, v: Via):
     """Return (the arm's ReachBound, ‖p_v − c‖ [m]) of hand via point v, or None.
 
-    None for a configuration and for an arm without a bound (:func:`planner.trajopt.reach.reach_bound`).
+    None for a configuration and for an arm without a bound (:func:`planner.kinematics.reach.reach_bound`).
     """
-    from planner.trajopt.reach import reach_bound
+    from planner.kinematics.reach import reach_bound
 
     if v.kind == "q" or (bound := reach_bound(arm)) is None:
         return None
@@ -1529,7 +1529,7 @@ def min_jerk(
         (:func:`planner.trajopt.via.aimed`; ``info["via"]`` reports the errors from the one
         asked for). A solver's error through via points names those at the edge of the arm's
         range (joints within 1e-3 rad of a limit; a hand point within 1e-3 m of the proved
-        reach, :mod:`planner.trajopt.reach`; a hand point of tolerance whose exact value no IK
+        reach, :mod:`planner.kinematics.reach`; a hand point of tolerance whose exact value no IK
         reached). With the joint cost, free configuration via points with a joint within
         1e-3 rad of a limit are put on knots when the time search has not converged in 60
         solves (the cost has a narrow valley at every knot there; ``info["via"]``'s
@@ -1582,7 +1582,7 @@ def min_jerk(
         via point (tolerances 0; with a seed too), the message naming it (``via[i]``, the
         error's ``index``); where the IK finds none without proving it, NotConverged. A hand
         via point whose IK fails and which lies farther from the shoulder than the arm's
-        proved reach (:func:`planner.trajopt.reach.reach_bound`) by more than its tolerance
+        proved reach (:func:`planner.kinematics.reach.reach_bound`) by more than its tolerance
         is Unreachable too, the message giving both distances.
     InfeasibleProblem
         The bounds cannot hold (e.g. a duration too short for v_max); ``status`` is the solver's.

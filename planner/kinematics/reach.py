@@ -29,9 +29,9 @@ within the gap (a stretched arm whose links can align: the iiwa 14, ARMAR).
 
 An arm with a prismatic joint has no bound here (None).
 
-Where it belongs: next to the numeric IK's own, looser ball (planner/ik/numeric.py,
-``_reach_bound``: the sum of every link length from the first joint), which could use this
-one to prove more targets unreachable.
+Used by :func:`planner.ik.solve_numeric` (after its searches fail, to prove a target out of
+reach: its own first test is the looser ball of the sum of every link length from the first
+joint) and by :func:`planner.trajopt.min_jerk` (a hand via point beyond it is Unreachable).
 """
 
 from __future__ import annotations
