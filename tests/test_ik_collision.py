@@ -362,6 +362,37 @@ def test_self_motion_balls_hold_dense_samples(which):
     assert checked > 15
 
 
+@pytest.mark.parametrize("theta4", [0.0, 1e-7, 1e-5])
+def test_a_tube_singular_all_along_is_not_halved(theta4):
+    """The iiwa 7 with the elbow (nearly) stretched: σ_min(G) ~ θ4 on the whole self-motion.
+
+    Every first-round cell's both ends certify less than min_step (h_max = σ̄ / (4 L_G ‖v̄‖) at
+    the samples), so the tube evaluates its first samples only and leaves every cell unproved:
+    before, it halved them down to min_step (14-15 s of CPU for the collision= intervals).
+    """
+    arm = pl.robots.iiwa7()
+    ik = pl.ik.SrsIK(arm)
+    T = arm.fk(np.array([0.3, 0.8, -0.4, theta4, 0.5, -0.9, 0.2]))
+    fam = cf._Family(ik, T)
+    b = next(b for b in range(fam.n_branches) if fam.limits[b])
+    lo, hi = fam.limits[b][0]
+    calls = []
+    branch = _branch_of(ik, T, b)
+
+    def ev(t):
+        calls.append(np.size(t))
+        return branch(t)
+
+    cells = tube(ev, fam.motion, lo, hi, max_step=0.01, min_step=1e-6, max_cells=20_000)
+    assert len(calls) == 1 and not cells.proved.any()
+    Q = cells.q[np.all(np.isfinite(cells.q), axis=1)]
+    assert len(Q) > 100
+    sigma, v = fam.motion.speeds(Q)  # the reason: h_max below min_step at every sample
+    with np.errstate(invalid="ignore", divide="ignore"):
+        h_max = np.where(sigma > 0, sigma / (4.0 * fam.motion.lipschitz * np.linalg.norm(v, axis=1)), 0.0)
+    assert np.all(np.nan_to_num(h_max) < 1e-6)
+
+
 @pytest.mark.parametrize("which", ["armar", "srs"])
 def test_lipschitz_constant_of_g_holds_on_random_pairs(which):
     rng = np.random.default_rng(3)

@@ -240,6 +240,13 @@ def _cell_bounds(ta, tb, qa, qb, sa, va, sb, vb, lip):
     return np.isfinite(out_r), out_at, out_r
 
 
+def _reach(sigma, v, lip: float) -> np.ndarray:
+    """h_max (:func:`step_limit`) of samples (σ̄ (m,), v̄ (m, 7)); 0 where the branch has none (NaN)."""
+    speed = np.linalg.norm(v, axis=1)
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isfinite(speed), step_limit(sigma, speed, lip), 0.0)
+
+
 def tube(
     evaluate, motion: SelfMotion, lo: float, hi: float, *, max_step: float, min_step: float, max_cells: int
 ) -> Tube:
@@ -249,7 +256,13 @@ def tube(
     no wider than ``max_step`` and are halved (in vectorized rounds) until the bound certifies
     them from one end and the other end's sample lies in that ball; a cell that would need to be
     narrower than ``min_step`` is left unproved (radius NaN), as are all cells beyond
-    ``max_cells``.
+    ``max_cells``, and so is a cell whose both ends certify less than ``min_step`` (h_max <
+    ``min_step`` at both: so near a singular configuration that no cell with either end could be
+    proved from it; a halving could only be proved from its new middle sample). That last rule
+    gives up only completeness, not soundness: every cell returned proved is proved. It makes
+    a branch singular all along (the SRS stretched elbow, where σ_min(G) ~ θ4 on the whole
+    self-motion) cost one round instead of halvings down to ``min_step`` (the iiwa 7 at θ4 =
+    1e-7 and 0: 14–15 s → 0.09 s of CPU for ``intervals(T, collision=)``, the same answer).
     """
     m0 = max(1, math.ceil((hi - lo) / max_step)) if hi > lo else 1
     pts_t = np.linspace(lo, hi, m0 + 1)
@@ -263,9 +276,13 @@ def tube(
             pts_t[a], pts_t[b], pts_q[a], pts_q[b], pts_s[a], pts_v[a], pts_s[b], pts_v[b], motion.lipschitz
         )
         # in the cells' order, each one before the k-th is kept or split: the k-th is split while
-        # n_done + k < max_cells
+        # n_done + k < max_cells; a cell whose both ends certify less than min_step is not split
+        # (hopeless: no cell of this tube with such an end can be proved from it)
         narrow = pts_t[b] - pts_t[a] < 2.0 * min_step
-        split = ~ok & ~narrow & (n_done + np.arange(a.size) < max_cells)
+        hopeless = (_reach(pts_s[a], pts_v[a], motion.lipschitz) < min_step) & (
+            _reach(pts_s[b], pts_v[b], motion.lipschitz) < min_step
+        )
+        split = ~ok & ~narrow & ~hopeless & (n_done + np.arange(a.size) < max_cells)
         keep = ~split
         done_a.append(a[keep])
         done_b.append(b[keep])
