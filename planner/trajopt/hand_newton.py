@@ -41,7 +41,9 @@ Lagrangian decreases (Armijo; else the step is halved). Through configurations (
 via point) a trial point's control points are first moved by the least-change IK to the hand
 positions the step's linearization predicts (:func:`_line_search`): the step's self-motion
 kept, its hand path off the curved valley brought back (the benchmark's 6 configuration sets
-at w = 1e-4: 48 steps in all instead of 82, the same optima). The start: through hand positions, the
+at w = 1e-4: 48 steps in all instead of 82, the same optima). Through hand positions the same
+correction, one least-change step (:func:`_least_change`), from the first accepted exact step
+on (:data:`_CORRECTED_TAIL`). The start: through hand positions, the
 hand-space minimum jerk through them tracked by IK toward the joint-cost optimum and projected
 onto the rows (:func:`_hand_path_start`), where that is within the bounds and below the
 joint-cost optimum's cost; else (and through configurations only) the joint-cost optimum.
@@ -133,6 +135,18 @@ MAX_GAUSS_NEWTON = 120
 #: seeds 2 and 4, given times; the Panda, seed 2, free) 120 Gauss–Newton steps of α = ⅛ … ½
 #: did not converge; with it, 20–44 steps did. The benchmark's 12 runs keep their steps.
 _EXACT_RETRY = 4
+#: Through hand positions, once a step with the exact Hessian has been accepted (the run is in
+#: its optimum's basin: H + ρAᵀA positive definite there), the line search's trial points are
+#: corrected as through configurations, each control point moved toward the hand position the
+#: step's linearization predicts, by one least-change step (:func:`_line_search`,
+#: :func:`_least_change`). The tail's flat self-motion directions (the reduced Hessian's least
+#: eigenvalue ~1e-2 of a largest ~1e10 on held-out sets at w = 1e-4) then take longer steps: on
+#: the 60 held-out via sets (benchmarks/via_heldout.py, seeds 0–9) 2053 → 1881 steps, the same
+#: optima (within 4.4e-12 relative) and solvers. From the first step (the run's walk toward its basin):
+#: 36 % fewer steps on 24 of them, but another local optimum on 12, 7 above main's by up to
+#: 5.6e-3; with the full IK instead of one step, 5 % fewer and one more run converged, 5.5e-3
+#: above IPOPT's optimum.
+_CORRECTED_TAIL = True
 #: Levenberg–Marquardt damping of the Gauss–Newton steps where the line search keeps cutting
 #: them short: after two Gauss–Newton steps in a row accepted at α ≤ :data:`_SHORT`, the next
 #: ones are taken with the joint regularization's term of H_GN scaled by 1 + δ (its 2wh on
@@ -1385,11 +1399,13 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
         if pb.bounds.activate_beyond(C):  # the start must be within them
             return None
     started = "joint cost"
-    # IK-corrected trial points (:func:`_line_search`) through configurations only: through hand
-    # positions they took fewer steps (240 against 286 on the benchmark's 12 cases at w = 1e-4)
-    # but ended above the whole NLP's optimum on 2 of them (from the hand-path start: none)
-    curved = not any(kind == "position" for kind, _, i in pb.rows if i is not None)
-    if not curved:
+    # IK-corrected trial points (:func:`_line_search`) through configurations from the start:
+    # through hand positions they took fewer steps (240 against 286 on the benchmark's 12 cases
+    # at w = 1e-4) but ended above the whole NLP's optimum on 2 of them; there they begin after
+    # the first accepted exact step (_CORRECTED_TAIL)
+    through_configurations = not any(kind == "position" for kind, _, i in pb.rows if i is not None)
+    curved = through_configurations
+    if not through_configurations:
         better = _hand_path_start(pb, C, s)
         if better is not None and pb.bounds is not None and pb.bounds.activate_beyond(better):
             pb.bounds.active, better = [], None  # beyond a bound: the joint-cost optimum
@@ -1490,11 +1506,19 @@ def _newton(arm, layout, q0, vias, s0, x0, weight, target, q_goal, free, bounds)
         d_c, d_s, lam, kkt = found
         lam[: pb.size] -= rho * g[: pb.size]  # the multipliers of the unpenalized system
         accepted = _line_search(
-            pb, kkt, (C, s, f, lam), (d_c, d_s), free_idx, float(grad @ d_c), curved=curved
+            pb,
+            kkt,
+            (C, s, f, lam),
+            (d_c, d_s),
+            free_idx,
+            float(grad @ d_c),
+            curved=curved,
+            exact_ik=through_configurations,
         )
         if accepted is None:
             return None
         C, s, alpha = accepted
+        curved = curved or (exact and _CORRECTED_TAIL)  # in the optimum's basin: corrected trial points
         alpha_last = alpha
         if not exact:  # Levenberg–Marquardt damping of the next Gauss–Newton steps (_SHORT)
             short = short + 1 if alpha <= _SHORT else 0
@@ -1623,6 +1647,25 @@ def _nearest_ik(pb: _Problem, D: np.ndarray, R: np.ndarray, iterations: int = 8)
             return None
         Q = R + np.einsum("kji,kj->ki", J, y)
     return None
+
+
+def _least_change(pb: _Problem, D: np.ndarray, R: np.ndarray) -> np.ndarray | None:
+    """Return Q (N + 3, n): every point R_i moved by R_i + J⁺(D_i − p(R_i)) toward the hand position D_i [m].
+
+    The first step of :func:`_nearest_ik` from q = R (J = ∂p/∂q at R_i, J⁺ = Jᵀ(JJᵀ)⁻¹: the
+    least-norm move that reaches D_i to first order, its error O(‖D_i − p(R_i)‖²)), every point
+    in one call of the mapped FK, without the iterations to 10⁻¹⁰ m: the line search's
+    corrected trial points through hand positions (:data:`_CORRECTED_TAIL`), which its
+    projection then puts on the via rows. None where some JJᵀ is singular.
+    """
+    points = len(D)
+    P, J = pb.control_point_fk()(R.T)
+    J = J.reshape(points, pb.n, 3).transpose(0, 2, 1)
+    try:
+        y = np.linalg.solve(J @ J.transpose(0, 2, 1), (D - P.reshape(points, 3))[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        return None
+    return R + np.einsum("kji,kj->ki", J, y)
 
 
 def _gauss_newton_factor(
@@ -1800,15 +1843,27 @@ def _convex_in_time(
     return H_ss + (V * (np.maximum(np.abs(lam), floor) - lam)) @ V.T
 
 
-def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: float, *, curved: bool = False):
+def _line_search(
+    pb: _Problem,
+    kkt: _Kkt,
+    point,
+    direction,
+    free_idx,
+    slope: float,
+    *,
+    curved: bool = False,
+    exact_ik: bool = True,
+):
     """Return (C, s, α) of the accepted step from ``point`` along ``direction``, or None.
 
     ``point`` = (C, s, f, λ), ``direction`` = (d_c, d_s) (the QP's, :func:`_qp_step`; λ the via
     rows' multipliers, then the working bounds'), ``slope`` = ∇fᵀd_c. Feasible steps: the
-    trial point C + αd; with ``curved`` (through configurations, :func:`_newton`) each control
-    point then moved by the least-change IK (:func:`_nearest_ik`) to the hand position its
-    linearization predicts, p(C_i) + α J_i d_i (the step's self-motion kept, the hand positions
-    off the curved valley brought back; where the IK fails, C + αd itself). The trial point is
+    trial point C + αd; with ``curved`` (through configurations, and through hand positions
+    after the first accepted exact step: :func:`_newton`) each control point then moved toward
+    the hand position its linearization predicts, p(C_i) + α J_i d_i (the step's self-motion
+    kept, the hand positions off the curved valley brought back): with ``exact_ik`` by the
+    least-change IK (:func:`_nearest_ik`; where it fails, C + αd itself), else by its first
+    step alone (:func:`_least_change`: :data:`_CORRECTED_TAIL`). The trial point is
     projected back onto the via rows by Newton's corrections within the span of H⁻¹Aᵀ that
     bring the working bounds' rows to (1 − α) r_b, their value along the linear step (the
     rows' Jacobian taken at the trial point: quadratic convergence, :data:`_PROJECTIONS` at
@@ -1848,7 +1903,8 @@ def _line_search(pb: _Problem, kkt: _Kkt, point, direction, free_idx, slope: flo
         s_try[free_idx] += alpha * d_s
         c_try = c_vars + alpha * d_c.reshape(P, n)
         if curved:  # the self-motion of αd kept, the hand positions brought to their linearization's
-            Q = _nearest_ik(pb, hand + alpha * moved, spline.control_points(c_try, pb.q0, pb.q_end))
+            D, R = hand + alpha * moved, spline.control_points(c_try, pb.q0, pb.q_end)
+            Q = _nearest_ik(pb, D, R) if exact_ik else _least_change(pb, D, R)
             if Q is not None:
                 c_try = spline.variables(Q)
         X = kkt.X
