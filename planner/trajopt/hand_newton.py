@@ -141,11 +141,11 @@ _EXACT_RETRY = 4
 #: step's linearization predicts, by one least-change step (:func:`_line_search`,
 #: :func:`_least_change`). The tail's flat self-motion directions (the reduced Hessian's least
 #: eigenvalue ~1e-2 of a largest ~1e10 on held-out sets at w = 1e-4) then take longer steps: on
-#: the 60 held-out via sets (benchmarks/via_heldout.py, seeds 0–9) 2053 → 1881 steps, the same
-#: optima (within 4.4e-12 relative) and solvers. From the first step (the run's walk toward its basin):
-#: 36 % fewer steps on 24 of them, but another local optimum on 12, 7 above main's by up to
-#: 5.6e-3; with the full IK instead of one step, 5 % fewer and one more run converged, 5.5e-3
-#: above IPOPT's optimum.
+#: the 60 held-out via sets (benchmarks/via_heldout.py, seeds 0–9) 1978 → 1806 steps of the 59
+#: Newton runs, the same optima (within 4.4e-12 relative) and solvers. From the first step (the
+#: walk toward a basin): 1624 steps, but another local optimum on 24 of the 60, 12 of them above
+#: main's (by up to 5.8e-3), 27 above IPOPT's instead of 23; in the tail with the full IK
+#: instead of one step: 1819 steps, and the declined run converged, 5.5e-3 above IPOPT's optimum.
 _CORRECTED_TAIL = True
 #: Levenberg–Marquardt damping of the Gauss–Newton steps where the line search keeps cutting
 #: them short: after two Gauss–Newton steps in a row accepted at α ≤ :data:`_SHORT`, the next
