@@ -104,7 +104,13 @@ class QuinticPoints:
 
 
 class _Motion:
-    """A trajectory's motion seen from nanosecond times: states and segment bounds."""
+    """A trajectory's motion seen from nanosecond times: states and segment bounds.
+
+    The motion p = ``traj.polynomial`` is evaluated here from its public data (breaks, Taylor
+    coefficients, origins) with the same Horner steps as :meth:`PiecewisePolynomial.__call__`
+    (so the same numbers, bit for bit), without its checks: every time asked is within p by
+    construction (:meth:`times`).
+    """
 
     def __init__(self, traj: Trajectory):
         self.traj, self.p = traj, traj.polynomial
@@ -117,9 +123,26 @@ class _Motion:
         end = float(self.traj.t[-1])
         return np.where(ns == self.end_ns, end, np.minimum(self.t0 + ns.astype(float) / _NS, end))
 
+    def evaluate(self, t: np.ndarray, orders: int) -> np.ndarray:
+        """Return p^{(ν)}(t) for ν = 0 … orders − 1: (orders, M, n), t (M,) within p's breaks."""
+        p = self.p
+        k = np.minimum(np.maximum(np.searchsorted(p.breaks, t, side="right") - 1, 0), p.pieces - 1)
+        s = (t - p.origins[k])[:, None]
+        a = p.taylor[:, k]  # (d + 1, M, n)
+        out = np.empty((orders,) + a.shape[1:])
+        for nu in range(orders):
+            if nu > p.degree:
+                out[nu] = 0.0
+                continue
+            r = a[-1] + 0.0 * s
+            for i in range(p.degree - 1, nu - 1, -1):
+                r = a[i] + r * s / (i - nu + 1)
+            out[nu] = r
+        return out
+
     def states(self, ns: np.ndarray) -> np.ndarray:
-        """Return (q, q̇, q̈) (3, K, n) at the times of ns."""
-        return np.stack(self.traj.at(self.times(ns)))
+        """Return (q, q̇, q̈) (3, K, n) at the times of ns (:meth:`planner.Trajectory.at`'s numbers)."""
+        return self.evaluate(self.times(ns), 3)
 
     def bounds(self, ns: np.ndarray, states: np.ndarray) -> np.ndarray:
         """Return the proven deviation (K − 1, n) of the quintics between the points ns."""
@@ -131,9 +154,9 @@ class _Motion:
 
         A candidate's grid has 4 times per piece of p it spans, at least 32, at most
         :data:`_MAX_GRID`; p is evaluated on the candidates' grids ``MAX_SAMPLES`` times at a
-        time (a call takes no more). Held out: a 60 s motion of 60,001 samples (a retimed 1 kHz
-        stream) put 216,252 grid times into one call, and its export was refused ("t [s]:
-        expected at most 200000 rows").
+        time. Held out: a 60 s motion of 60,001 samples (a retimed 1 kHz stream) put 216,252
+        grid times into one call of ``p``, and its export was refused ("t [s]: expected at
+        most 200000 rows").
         """
         ends = a + np.asarray(lengths, dtype=np.int64)
         times = self.times(np.append(a, ends))
@@ -146,7 +169,7 @@ class _Motion:
         first = np.cumsum(count) - count
         fraction = (np.arange(owner.shape[0]) - first[owner]) / (count[owner] - 1)
         t = np.minimum(start + (stop - start)[owner] * fraction, self.p.end)
-        states = np.stack([self.p(times, nu) for nu in range(3)])  # (3, C + 1, n)
+        states = self.evaluate(times, 3)  # (3, C + 1, n)
         initial = np.broadcast_to(states[:, :1], (3, ends.shape[0], self.p.n))
         T = (ends - a) / _NS
         B = normalized_taylor(T, initial, states[:, 1:])[:, owner]  # (6, M, n)
@@ -154,7 +177,9 @@ class _Motion:
         value = B[5] / 120.0
         for i in range(4, -1, -1):
             value = B[i] / math.factorial(i) + value * s
-        motion = np.concatenate([self.p(t[i : i + MAX_SAMPLES]) for i in range(0, t.shape[0], MAX_SAMPLES)])
+        motion = np.concatenate(
+            [self.evaluate(t[i : i + MAX_SAMPLES], 1)[0] for i in range(0, t.shape[0], MAX_SAMPLES)]
+        )
         worst = np.max(np.abs(value - motion), axis=1)
         out = np.zeros(ends.shape[0])
         np.maximum.at(out, owner, worst)

@@ -17,10 +17,17 @@ on a segment of duration T, with σ ∈ [0, T] the time since its first point,
 p's breaks, e(t) = H(t − s_k) − p(t) is one polynomial of degree max(5, d), whose exact range
 comes from the real roots of ė (:meth:`PiecewisePolynomial.ranges`), so that max |e| is found
 without sampling, to the rounding of the evaluations (≲ 10⁻¹⁴ rad for joint values of a few
-radians).
+radians). The roots (companion-matrix eigenvalues) are taken only where they can matter: the
+Bernstein coefficients of e on a stretch bound it from above (e lies in their convex hull), its
+ends are attained values, and a stretch whose upper bound is below a value attained elsewhere in
+its segment cannot hold the max (:class:`Stretches`, :func:`maxima`).
 """
 
 from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,9 +38,6 @@ __all__ = ["normalized_taylor", "quintic_taylor", "deviation"]
 #: Stretches of one PiecewisePolynomial built by :func:`deviation` (its breaks stay far below
 #: the polynomial's cap, and the root finding's arrays small).
 _CHUNK = 20_000
-#: A break of the motion closer than this (in a segment's normalized time) after a cut is not
-#: cut at (its piece's polynomial is taken over the sliver).
-_SLIVER = 1e-9
 
 
 def normalized_taylor(duration: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
@@ -99,20 +103,101 @@ def _taylor_at(a: np.ndarray, s: np.ndarray, degree: int) -> np.ndarray:
     return out
 
 
+@functools.cache
+def _bernstein(degree: int) -> np.ndarray:
+    """Return the matrix (D + 1, D + 1) taking Taylor coefficients at u = 0 to Bernstein ones on [0, 1].
+
+    g(u) = Σ_i g_i uⁱ / i! = Σ_k β_k C(D, k) u^k (1 − u)^{D−k} with β_k = Σ_{i ≤ k} C(k, i) /
+    C(D, i) · g_i / i! (D = degree).
+    """
+    D = degree
+    return np.array(
+        [
+            [math.comb(k, i) / math.comb(D, i) / math.factorial(i) if i <= k else 0.0 for i in range(D + 1)]
+            for k in range(D + 1)
+        ]
+    )
+
+
+@dataclass(frozen=True)
+class Stretches:
+    """The difference e = H_c(t − a_c) − p(t) of segments c on their stretches between p's breaks.
+
+    Stretch r of segment ``owner[r]`` runs from a cut (the segment's start or a break of p inside
+    it) to the next cut or the segment's end; on it e is one polynomial of degree D =
+    max(5, p's degree), kept as its Taylor coefficients at the cut in the segment's normalized
+    time s = (t − a_c) / T_c (``taylor``, (D + 1, R, n)) over a normalized ``width`` w_r ≥ 0.
+    The ends of a stretch give attained values of |e| (``low``: a lower bound of its max),
+    its Bernstein coefficients on the stretch a proven upper bound (``high``: the polynomial is
+    within their convex hull), both (R, n) [rad].
+    """
+
+    taylor: np.ndarray
+    width: np.ndarray
+    owner: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+
+    @classmethod
+    def of(cls, p: PiecewisePolynomial, a, e, T, start, end) -> Stretches:
+        """Cut segments from a (C,) to e (C,) [s] (a ≤ e, within p) of durations T (C,) [s].
+
+        start, end (3, C, n): (q, q̇, q̈) of the quintics' end points. The piece of p on the
+        stretch from a break b_k is piece k, on the first one the piece that holds a.
+        """
+        B = normalized_taylor(T, start, end)  # (6, C, n)
+        first = np.searchsorted(p.breaks, a, side="right")  # the first break after a
+        count = np.maximum(np.searchsorted(p.breaks, e, side="left") - first, 0) + 1
+        owner = np.repeat(np.arange(a.shape[0]), count)
+        index = np.arange(owner.shape[0]) - (np.cumsum(count) - count)[owner]
+        brk = first[owner] + index - 1  # the break that starts each stretch but the first
+        lead = index == 0
+        cut = np.where(lead, a[owner], p.breaks[np.maximum(brk, 0)])
+        last = index == count[owner] - 1
+        stop = np.where(last, e[owner], np.roll(cut, -1))
+        piece = np.where(lead, np.clip(first - 1, 0, p.pieces - 1)[owner], brk)
+        Tr = T[owner]
+        degree = max(5, p.degree)
+        taylor = _taylor_at(B[:, owner], ((cut - a[owner]) / Tr)[:, None], degree)
+        scale = Tr[None, :, None] ** np.arange(p.degree + 1)[:, None, None]
+        taylor[: p.degree + 1] -= (
+            _taylor_at(p.taylor[:, piece], (cut - p.origins[piece])[:, None], p.degree) * scale
+        )
+        width = (stop - cut) / Tr
+        monomial = taylor * (width[None, :, None] ** np.arange(degree + 1)[:, None, None])
+        beta = np.abs(np.tensordot(_bernstein(degree), monomial, axes=1))  # (D + 1, R, n)
+        low = np.maximum(np.abs(taylor[0]), beta[-1])
+        return cls(taylor, width, owner, low, beta.max(axis=0))
+
+    def exact(self, rows: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        """Return the exact max |e| (M,) of stretches ``rows`` (M,) at ``joints`` (M,).
+
+        Each stretch is mapped onto [0, 1] (its Taylor coefficients times wⁱ: the range of a
+        function does not depend on how its variable is scaled) and laid on [m, m + 1] of one
+        PiecewisePolynomial, whose exact range comes from the real roots of ė (module docstring).
+        """
+        out = np.zeros(rows.shape[0])
+        degree = self.taylor.shape[0] - 1
+        for first in range(0, rows.shape[0], _CHUNK):
+            r, j = rows[first : first + _CHUNK], joints[first : first + _CHUNK]
+            unit = self.taylor[:, r, j] * self.width[r] ** np.arange(degree + 1)[:, None]
+            low, high = PiecewisePolynomial(np.arange(r.shape[0] + 1.0), unit[:, :, None]).ranges(0)
+            out[first : first + r.shape[0]] = np.maximum(np.abs(low), np.abs(high))[:, 0]
+        return out
+
+
 def deviation(
     p: PiecewisePolynomial, starts: np.ndarray, durations: np.ndarray, states: np.ndarray
 ) -> np.ndarray:
     """Return the proven max |H_k(t − s_k) − p(t)| of each segment, per joint.
 
     Segment k starts at s_k = ``starts[k]`` and its quintic H_k (of ``durations[k]`` and the
-    states of points k and k + 1) is compared with p on [s_k, e_k], e_k = min(s_{k+1}, b_S):
-    the stretch is cut at p's breaks (but not within :data:`_SLIVER` of a cut before it, the
-    polynomial of p's piece then taken over the sliver), and on each piece the difference, in the segment's
-    normalized time s = (t − s_k) / T_k (:func:`normalized_taylor`; the range of a function does
-    not depend on how its variable is scaled), is one polynomial whose exact range is taken from
-    its derivative's real roots (module docstring). The pieces of all segments are laid end to
-    end on one axis (segment k over [o_k, o_k + (e_k − s_k) / T_k], o_k the lengths before it)
-    to make one PiecewisePolynomial.
+    states of points k and k + 1) is compared with p on [s_k, e_k], e_k = min(s_{k+1}, b_S),
+    cut at p's breaks (:class:`Stretches`). On each stretch the difference is one polynomial:
+    its ends give attained values, its Bernstein coefficients an upper bound; the exact range
+    (from its derivative's real roots, module docstring) is computed only for the stretches
+    whose upper bound exceeds the largest attained value of their segment and joint, since no
+    other can hold the max. The result is the exact max either way.
 
     Parameters
     ----------
@@ -131,37 +216,35 @@ def deviation(
     ndarray (S, n) [rad]
     """
     S = durations.shape[0]
-    B = normalized_taylor(durations, states[:, :-1], states[:, 1:])  # (6, S, n)
     ends = np.minimum(starts[1:], p.end)
-    spans = (ends - starts[:-1]) / durations  # each segment's length in its normalized time
-    offsets = np.concatenate([[0.0], np.cumsum(spans)])
-    inner = p.breaks[(p.breaks > starts[0]) & (p.breaks < ends[-1])]
-    k_inner = np.clip(np.searchsorted(starts, inner, side="right") - 1, 0, S - 1)
-    s_inner = (inner - starts[k_inner]) / durations[k_inner]
-    # a break of p within _SLIVER (normalized) of a cut before it is not cut at: on one axis for all
-    # segments, the stretches stay longer than the rounding of their ends
-    k_cut = np.concatenate([np.arange(S), k_inner])
-    s_cut = np.concatenate([np.zeros(S), s_inner])
-    order = np.lexsort((s_cut, k_cut))
-    k_cut, s_cut, t_cut = k_cut[order], s_cut[order], np.concatenate([starts[:-1], inner])[order]
-    keep = np.ones(k_cut.shape[0], dtype=bool)
-    keep[1:] = (k_cut[1:] != k_cut[:-1]) | (s_cut[1:] - s_cut[:-1] > _SLIVER)
-    keep &= (s_cut == 0.0) | (s_cut < spans[k_cut] - _SLIVER)
-    k_cut, s_cut, t_cut = k_cut[keep], s_cut[keep], t_cut[keep]
-    axis = np.append(offsets[k_cut] + s_cut, offsets[-1])  # the stretches' ends on the one axis
-    t_end = np.append(t_cut[1:], ends[-1])
-    t_end = np.where(np.append(k_cut[1:] != k_cut[:-1], True), ends[k_cut], t_end)
-    piece = p.piece_of(0.5 * (t_cut + t_end))  # the piece of p that holds each stretch
-    degree = max(5, p.degree)
+    count = np.searchsorted(p.breaks, ends, side="left") - np.searchsorted(
+        p.breaks, starts[:-1], side="right"
+    )
+    group = np.cumsum(np.maximum(count, 0) + 1) // _CHUNK  # segments with at most ~_CHUNK stretches at once
     out = np.zeros((S, p.n))
-    for first in range(0, k_cut.shape[0], _CHUNK):
-        part = slice(first, first + _CHUNK)
-        k, u, j = k_cut[part], t_cut[part], piece[part]
-        T = durations[k][:, None]
-        e = _taylor_at(B[:, k], s_cut[part][:, None], degree)
-        scale = T[None] ** np.arange(p.degree + 1)[:, None, None]
-        e[: p.degree + 1] -= _taylor_at(p.taylor[:, j], (u - p.origins[j])[:, None], p.degree) * scale
-        breaks = axis[first : first + u.shape[0] + 1]
-        low, high = PiecewisePolynomial(breaks, e).ranges(0)
-        np.maximum.at(out, k, np.maximum(np.abs(low), np.abs(high)))
+    for g in np.unique(group):
+        seg = np.flatnonzero(group == g)
+        part = Stretches.of(p, starts[seg], ends[seg], durations[seg], states[:, seg], states[:, seg + 1])
+        out[seg] = maxima(part)
+    return out
+
+
+def maxima(part: Stretches, *, within: float | None = None) -> np.ndarray:
+    """Return the exact max |e| (C, n) of each segment of ``part`` (C = its last owner + 1) per joint.
+
+    The largest attained value per segment and joint, raised by the exact range of each
+    stretch whose upper bound exceeds it (:class:`Stretches`). With ``within`` [rad]: only
+    whether each segment's max is ≤ within is kept exact. A segment whose attained values
+    exceed it is returned as those (> within); otherwise the exact range is taken only of the
+    stretches whose upper bound exceeds within too, so that the segment's value is ≤ within
+    exactly when its max is.
+    """
+    heads = np.flatnonzero(np.r_[True, part.owner[1:] != part.owner[:-1]])
+    out = np.maximum.reduceat(part.low, heads, axis=0)  # (C, n): owners 0 … C − 1 in order
+    need = part.high > out[part.owner]
+    if within is not None:
+        need &= (part.high > within) & (out.max(axis=1) <= within)[part.owner][:, None]
+    rows, joints = np.nonzero(need)
+    if rows.size:
+        np.maximum.at(out, (part.owner[rows], joints), part.exact(rows, joints))
     return out
