@@ -8,11 +8,13 @@ point time is within the trajectory, so ``traj.at`` takes each read back).
 
 * **as few points as needed** (``rate`` None): from each point, the next is put as late as
   the quintic between them (:mod:`planner.export.quintic`) stays within ``tol`` of the
-  motion: doubling then bisecting the segment's length (to 1 µs or 0.1 %) on the deviation
-  sampled densely (a lower bound, so a length it refuses is too long), then the length found
-  proven by the exact bound of :func:`~planner.export.quintic.deviation` (shortened by 5 %
-  while it is not). Greedy furthest reach: a segment is never shortened for a later one's
-  sake;
+  motion. Every candidate length is decided exactly
+  (:func:`~planner.export.quintic.from_one_start`: attained values and Bernstein upper bounds
+  on the stretches between p's breaks, the exact range only where they leave it open), many
+  per round: a geometric bracket about the last segment's length, then candidates about the
+  length where the error, interpolated as a power of the length, reaches tol, until the
+  bracket is within 1 µs or 0.1 %. Greedy furthest reach: a segment is never shortened for a
+  later one's sake; the bound of the points is computed again at the end and checked;
 * **uniform** (``rate`` f [Hz]): n_k = round(k · 10⁹ / f) for every k with n_k ≤ the
   duration, and the end appended when it is not on that grid.
 
@@ -28,7 +30,7 @@ import numpy as np
 
 from planner._checks import MAX_SAMPLES, check_instance, check_positive, check_size
 from planner.errors import NotConverged
-from planner.export.quintic import deviation, normalized_taylor
+from planner.export.quintic import deviation, from_one_start, taylor_at
 from planner.trajectory import Trajectory
 
 __all__ = ["QuinticPoints", "points", "DEFAULT_TOL", "MIN_TOL", "MIN_RATE", "MAX_RATE"]
@@ -47,10 +49,12 @@ _NS = 1_000_000_000
 #: The length search stops when its bracket is within max(_RESOLUTION_NS, length / _RESOLUTION).
 _RESOLUTION_NS = 1_000
 _RESOLUTION = 1_000
-#: A bracket is cut into this many parts per round of the length search.
-_SPLIT = 8
-#: Most times of the sampled deviation of one candidate segment.
-_MAX_GRID = 100_000
+#: (candidate, stretch of p) pairs decided at once by the length search.
+_CHUNK = 20_000
+#: [rad] A candidate fits when its exact bound is ≤ tol − _MARGIN: the points' bound, computed
+#: again for all segments at once by :func:`deviation` (its own rounding, ≲ 10⁻¹⁵ rad apart for
+#: joint values of a few radians), then stays ≤ tol.
+_MARGIN = 1e-13
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,6 +120,8 @@ class _Motion:
         self.traj, self.p = traj, traj.polynomial
         self.t0 = float(traj.t[0])
         self.end_ns = int(math.floor(traj.duration * _NS))  # ≤ the duration: t_0 + ns 10⁻⁹ within it
+        p = self.p  # the Taylor coefficients of each piece at its left break (d + 1, S, n)
+        self.left = taylor_at(p.taylor, (p.breaks[:-1] - p.origins)[:, None], p.degree)
 
     def times(self, ns: np.ndarray) -> np.ndarray:
         """Return t_0 + ns · 10⁻⁹ [s], clipped to the trajectory's end, and the end itself for its ns."""
@@ -149,86 +155,101 @@ class _Motion:
         durations = np.diff(np.asarray(ns, dtype=np.int64)).astype(float) / _NS
         return deviation(self.p, self.times(ns), durations, states)
 
-    def sampled(self, a: int, lengths: np.ndarray) -> np.ndarray:
-        """Max |H − p| on a grid of each quintic from a to a + lengths [ns]: lower bounds (C,).
+    def within(
+        self, a: int, start: np.ndarray, lengths: np.ndarray, tol: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Whether each quintic from a to a + lengths [ns] (increasing) is within tol; a size of its error.
 
-        A candidate's grid has 4 times per piece of p it spans, at least 32, at most
-        :data:`_MAX_GRID`; p is evaluated on the candidates' grids ``MAX_SAMPLES`` times at a
-        time. Held out: a 60 s motion of 60,001 samples (a retimed 1 kHz stream) put 216,252
-        grid times into one call of ``p``, and its export was refused ("t [s]: expected at
-        most 200000 rows").
+        Exact (:func:`~planner.export.quintic.from_one_start`), on the candidates in order, at
+        most about :data:`_CHUNK` (candidate, stretch) pairs at a time and none after a chunk
+        with a misfit (the search takes the lengths up to the first misfit). Returns (fits (C,)
+        of bool, estimate (C,) [rad]); candidates not evaluated are misfits of estimate inf.
         """
-        ends = a + np.asarray(lengths, dtype=np.int64)
-        times = self.times(np.append(a, ends))
-        start, stop = times[0], times[1:]
-        pieces = (
-            np.searchsorted(self.p.breaks, stop) - np.searchsorted(self.p.breaks, start, side="right") + 1
+        times = self.times(np.append(a, a + lengths))
+        ends = times[1:]
+        spans = np.searchsorted(self.p.breaks, ends, side="left") - np.searchsorted(
+            self.p.breaks, times[0], side="right"
         )
-        count = np.clip(4 * pieces, 32, _MAX_GRID)
-        owner = np.repeat(np.arange(ends.shape[0]), count)
-        first = np.cumsum(count) - count
-        fraction = (np.arange(owner.shape[0]) - first[owner]) / (count[owner] - 1)
-        t = np.minimum(start + (stop - start)[owner] * fraction, self.p.end)
-        states = self.evaluate(times, 3)  # (3, C + 1, n)
-        initial = np.broadcast_to(states[:, :1], (3, ends.shape[0], self.p.n))
-        T = (ends - a) / _NS
-        B = normalized_taylor(T, initial, states[:, 1:])[:, owner]  # (6, M, n)
-        s = ((t - start) / T[owner])[:, None]
-        value = B[5] / 120.0
-        for i in range(4, -1, -1):
-            value = B[i] / math.factorial(i) + value * s
-        motion = np.concatenate(
-            [self.evaluate(t[i : i + MAX_SAMPLES], 1)[0] for i in range(0, t.shape[0], MAX_SAMPLES)]
-        )
-        worst = np.max(np.abs(value - motion), axis=1)
-        out = np.zeros(ends.shape[0])
-        np.maximum.at(out, owner, worst)
-        return out
-
-    def proven(self, a: int, b: int) -> float:
-        """Return the proven deviation of the one quintic from a to b [ns] (:func:`deviation`)."""
-        ns = np.array([a, b], dtype=np.int64)
-        return float(self.bounds(ns, self.states(ns)).max())
+        fits = np.zeros(lengths.shape[0], dtype=bool)
+        estimate = np.full(lengths.shape[0], np.inf)
+        i = 0
+        while i < lengths.shape[0]:
+            j = i + 1
+            while j < lengths.shape[0] and (max(spans[j], 0) + 1) * (j + 1 - i) <= _CHUNK:
+                j += 1
+            fits[i:j], estimate[i:j] = from_one_start(
+                self.p,
+                self.left,
+                times[0],
+                start,
+                ends[i:j],
+                lengths[i:j] / _NS,
+                self.evaluate(ends[i:j], 3),
+                tol,
+            )
+            if not np.all(fits[i:j]):
+                break
+            i = j
+        return fits, estimate
 
     def longest(self, a: int, guess: int, tol: float) -> int:
         """Return the longest segment length [ns] from a within tol (≥ 1 ns; module docstring).
 
-        The sampled deviation (a lower bound: a length it refuses is refused) of candidates
-        guess · 2^j / 4 (j = 0 … 5, and on) brackets the length, then rounds of
-        :data:`_SPLIT` − 1 candidates across the bracket narrow it; the length found is then
-        proven by the exact bound, shortened by 5 % while that bound exceeds tol.
+        Each round decides candidate lengths exactly (:meth:`within`) and keeps the last fit
+        before the first misfit (good) and that misfit (bad). The first round: guess · 2^(j/2),
+        j = −4 … 4; then a cluster about the length where the error, interpolated as a power of
+        the length between good and bad (the 6th by default: a quintic's error order), reaches
+        tol, and the bracket's quarters; until good is the end or bad − good ≤ max(1 µs, 0.1 %).
         """
         rest = self.end_ns - a
-        good, bad, base = 0, rest + 1, max(1, min(guess, rest) // 4)
-        while bad > rest and good < rest:
-            lengths = np.unique(np.minimum(base * 2 ** np.arange(6, dtype=np.int64), rest))
-            lengths = lengths[lengths > good]
-            good, bad = _bracket(good, bad, lengths, self.sampled(a, lengths) <= tol)
-            base *= 2**6
-        while bad <= rest and bad - good > max(_RESOLUTION_NS, good // _RESOLUTION, 1):
-            lengths = np.unique(good + (bad - good) * np.arange(1, _SPLIT) // _SPLIT)
+        start = self.states(np.array([a]))
+        good, bad, e_good, e_bad = 0, rest + 1, 0.0, np.inf
+        lengths = np.rint(guess * 2.0 ** (np.arange(-3, 4) / 2)).astype(np.int64)
+        while True:
+            lengths = np.unique(np.clip(lengths, 1, rest))
             lengths = lengths[(lengths > good) & (lengths < bad)]
-            good, bad = _bracket(good, bad, lengths, self.sampled(a, lengths) <= tol)
-        good = max(good, 1)
-        while self.proven(a, a + good) > tol:
-            if good == 1:
+            if lengths.size:
+                fits, estimate = self.within(a, start, lengths, tol - _MARGIN)
+                failing = np.flatnonzero(~fits)
+                last = failing[0] if failing.size else lengths.shape[0]
+                if failing.size:
+                    bad, e_bad = int(lengths[last]), float(estimate[last])
+                if last:
+                    good, e_good = int(lengths[last - 1]), float(estimate[last - 1])
+            if good == rest or (good > 0 and bad - good <= max(_RESOLUTION_NS, good // _RESOLUTION)):
+                return good
+            if bad == 1:
                 raise NotConverged(
                     f"the quintic between points 1 ns apart at t = {self.t0 + a / _NS:.9g} s strays "
                     f"more than tol = {tol:.3g} rad from the motion: is it continuous there?",
                     status="not_reproduced",
                     solver="export",
                 )
-            good = max(1, (good * 19) // 20)
-        return good
+            lengths = _candidates(good, bad, e_good, e_bad, rest, tol)
 
 
-def _bracket(good: int, bad: int, lengths: np.ndarray, ok: np.ndarray) -> tuple[int, int]:
-    """Narrow (good, bad) by increasing candidate lengths and whether each fits (up to the first misfit)."""
-    failing = np.flatnonzero(~ok)
-    if failing.size:
-        bad = int(lengths[failing[0]])
-        lengths = lengths[: failing[0]]
-    return (int(lengths[-1]) if lengths.size else good), bad
+def _candidates(good: int, bad: int, e_good: float, e_bad: float, rest: int, tol: float) -> np.ndarray:
+    """Return the next candidate lengths [ns] of :meth:`_Motion.longest` from its bracket (good, bad).
+
+    The error e(L) taken as a power of the length: its exponent from the bracket's two
+    estimates, 6 without both; the candidates are about L* where e(L*) = tol.
+    """
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if bad > rest:  # all fit so far: extend from good
+            factor = np.clip((tol / e_good) ** (1 / 6), 1.1, 64.0) if e_good > 0 else 64.0
+            return np.rint(good * factor * 2.0 ** (np.arange(-2, 5) / 2)).astype(np.int64)
+        if good == 0:  # none fits: shrink from bad
+            factor = np.clip((tol / e_bad) ** (1 / 6), 1 / 64, 0.9) if np.isfinite(e_bad) else 1 / 8
+            return np.rint(bad * factor * 2.0 ** (np.arange(-4, 3) / 2)).astype(np.int64)
+        slope = math.log(e_bad / e_good) / math.log(bad / good) if 0 < e_good < e_bad < np.inf else 6.0
+        slope = slope if np.isfinite(slope) and slope > 0.5 else 6.0
+        target = good * (tol / e_good) ** (1 / slope) if e_good > 0 else 0.5 * (good + bad)
+    target = min(max(target, good), bad)
+    fine = max(_RESOLUTION_NS, good // _RESOLUTION)
+    if bad - good > 30 * fine:  # a wide bracket: 13 candidates 1/24 of it apart about L*
+        return np.rint(target + (bad - good) / 24 * np.arange(-6, 7)).astype(np.int64)
+    cluster = np.rint(target + fine * np.arange(-4, 5)).astype(np.int64)
+    return np.concatenate([cluster, good + (bad - good) * np.arange(1, 3) // 3])
 
 
 def points(traj: Trajectory, *, rate=None, tol=DEFAULT_TOL) -> QuinticPoints:
@@ -276,6 +297,13 @@ def points(traj: Trajectory, *, rate=None, tol=DEFAULT_TOL) -> QuinticPoints:
         ns = _fewest(motion, tol)
     states = motion.states(ns)
     bound = motion.bounds(ns, states) if len(ns) > 1 else np.zeros((0, traj.n))
+    if tol is not None and bound.size and not bound.max() <= tol:
+        k = int(np.argmax(bound.max(axis=1)))
+        raise NotConverged(
+            f"the proven deviation of segment {k} is {bound[k].max():.6g} rad, above tol = {tol:.3g} rad",
+            status="not_reproduced",
+            solver="export",
+        )
     return QuinticPoints(ns, motion.times(ns), states[0], states[1], states[2], bound, rate, tol)
 
 

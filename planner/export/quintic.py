@@ -38,6 +38,7 @@ __all__ = ["normalized_taylor", "quintic_taylor", "deviation"]
 #: Stretches of one PiecewisePolynomial built by :func:`deviation` (its breaks stay far below
 #: the polynomial's cap, and the root finding's arrays small).
 _CHUNK = 20_000
+_FACTORIALS = np.array([math.factorial(i) for i in range(16)], dtype=float)
 
 
 def normalized_taylor(duration: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
@@ -92,7 +93,7 @@ def quintic_taylor(duration: np.ndarray, start: np.ndarray, end: np.ndarray) -> 
     return normalized_taylor(duration, start, end) / T ** np.arange(6)[:, None, None]
 
 
-def _taylor_at(a: np.ndarray, s: np.ndarray, degree: int) -> np.ndarray:
+def taylor_at(a: np.ndarray, s: np.ndarray, degree: int) -> np.ndarray:
     """Return the derivatives 0 … degree at s (I, 1) of Σ_m a_m σ^m / m! with a (M + 1, I, n)."""
     out = np.zeros((degree + 1,) + a.shape[1:])
     for nu in range(min(degree, a.shape[0] - 1) + 1):
@@ -158,10 +159,10 @@ class Stretches:
         piece = np.where(lead, np.clip(first - 1, 0, p.pieces - 1)[owner], brk)
         Tr = T[owner]
         degree = max(5, p.degree)
-        taylor = _taylor_at(B[:, owner], ((cut - a[owner]) / Tr)[:, None], degree)
+        taylor = taylor_at(B[:, owner], ((cut - a[owner]) / Tr)[:, None], degree)
         scale = Tr[None, :, None] ** np.arange(p.degree + 1)[:, None, None]
         taylor[: p.degree + 1] -= (
-            _taylor_at(p.taylor[:, piece], (cut - p.origins[piece])[:, None], p.degree) * scale
+            taylor_at(p.taylor[:, piece], (cut - p.origins[piece])[:, None], p.degree) * scale
         )
         width = (stop - cut) / Tr
         monomial = taylor * (width[None, :, None] ** np.arange(degree + 1)[:, None, None])
@@ -170,20 +171,82 @@ class Stretches:
         return cls(taylor, width, owner, low, beta.max(axis=0))
 
     def exact(self, rows: np.ndarray, joints: np.ndarray) -> np.ndarray:
-        """Return the exact max |e| (M,) of stretches ``rows`` (M,) at ``joints`` (M,).
-
-        Each stretch is mapped onto [0, 1] (its Taylor coefficients times wⁱ: the range of a
-        function does not depend on how its variable is scaled) and laid on [m, m + 1] of one
-        PiecewisePolynomial, whose exact range comes from the real roots of ė (module docstring).
-        """
-        out = np.zeros(rows.shape[0])
+        """Return the exact max |e| (M,) of stretches ``rows`` at ``joints`` (M,) (:func:`_unit_maxima`)."""
         degree = self.taylor.shape[0] - 1
-        for first in range(0, rows.shape[0], _CHUNK):
-            r, j = rows[first : first + _CHUNK], joints[first : first + _CHUNK]
-            unit = self.taylor[:, r, j] * self.width[r] ** np.arange(degree + 1)[:, None]
-            low, high = PiecewisePolynomial(np.arange(r.shape[0] + 1.0), unit[:, :, None]).ranges(0)
-            out[first : first + r.shape[0]] = np.maximum(np.abs(low), np.abs(high))[:, 0]
-        return out
+        return _unit_maxima(self.taylor[:, rows, joints] * self.width[rows] ** np.arange(degree + 1)[:, None])
+
+
+def _unit_maxima(unit: np.ndarray) -> np.ndarray:
+    """Return the exact max over u ∈ [0, 1] of |Σ_i g_i uⁱ / i!| for Taylor coefficients g (D + 1, M): (M,).
+
+    A stretch of width w mapped onto [0, 1] has the Taylor coefficients e_i wⁱ (the range of a
+    function does not depend on how its variable is scaled); the M polynomials are laid on
+    [m, m + 1] of one PiecewisePolynomial, whose exact range comes from the real roots of the
+    derivative (module docstring), :data:`_CHUNK` at a time.
+    """
+    out = np.zeros(unit.shape[1])
+    for first in range(0, unit.shape[1], _CHUNK):
+        part = unit[:, first : first + _CHUNK]
+        low, high = PiecewisePolynomial(np.arange(part.shape[1] + 1.0), part[:, :, None]).ranges(0)
+        out[first : first + part.shape[1]] = np.maximum(np.abs(low), np.abs(high))[:, 0]
+    return out
+
+
+def from_one_start(p, left, a, start, ends, durations, stop, tol) -> tuple[np.ndarray, np.ndarray]:
+    """Decide exactly whether the quintics from one start a to each end are within tol of p.
+
+    Candidate c runs from a to ``ends[c]`` [s] (increasing, > a) over ``durations[c]`` [s],
+    from the state ``start`` (3, 1, n) to ``stop[:, c]`` (3, C, n). All candidates share the
+    cuts: a and p's breaks after it, up to the last end; on the stretch j from cut τ_j the
+    difference of candidate c, in its normalized time, has the Taylor coefficients
+    H_c^{(k)}(s_j) − T_cᵏ p^{(k)}(τ_j), s_j = (τ_j − a) / T_c, p's from ``left`` (the Taylor
+    coefficients of each piece at its left break, (d + 1, S, n)) but at a itself. Their
+    attained values and Bernstein upper bounds decide a candidate whose bounds are on one side
+    of tol; the exact range (:func:`_unit_maxima`) is taken only of the stretches of the others
+    whose upper bound exceeds tol.
+
+    Returns
+    -------
+    fits : ndarray (C,) of bool
+        Whether the exact max over the candidate and its joints is ≤ tol.
+    estimate : ndarray (C,) [rad]
+        √(attained · upper bound): a size of the candidate's error, for the next guess.
+    """
+    k0 = int(p.piece_of(a))
+    k1 = max(int(np.searchsorted(p.breaks, ends[-1], side="left")), k0 + 1)
+    cuts = np.concatenate([[a], p.breaks[k0 + 1 : k1]])  # (J,)
+    d, D = p.degree, max(5, p.degree)
+    here = taylor_at(p.taylor[:, [k0]], np.array([[a - p.origins[k0]]]), d)  # (d + 1, 1, n)
+    P = np.concatenate([here, left[:, k0 + 1 : k1]], axis=1)  # (d + 1, J, n)
+    T = durations
+    s = (cuts[None, :] - a) / T[:, None]  # (C, J)
+    inside = cuts[None, :] < ends[:, None]
+    inside[:, 0] = True
+    width = np.where(
+        inside, (np.minimum(np.append(cuts[1:], np.inf)[None, :], ends[:, None]) - cuts) / T[:, None], 0.0
+    )
+    B = normalized_taylor(T, np.broadcast_to(start, stop.shape), stop)  # (6, C, n)
+    # H_c^{(k)}(s) = Σ_m b_{k+m} s^m / m!: (C, J, m) @ (C, m, k n), one product per candidate
+    shifted = np.concatenate([B, np.zeros((5,) + B.shape[1:])])[np.add.outer(np.arange(6), np.arange(6))]
+    shifted = shifted.transpose(2, 1, 0, 3).reshape(s.shape[0], 6, 6 * p.n)  # (C, m, k n)
+    powers = s[:, :, None] ** np.arange(6) / _FACTORIALS[:6]  # (C, J, m)
+    e = np.zeros((D + 1,) + s.shape + (p.n,))  # (D + 1, C, J, n)
+    e[:6] = np.moveaxis((powers @ shifted).reshape(s.shape + (6, p.n)), 2, 0)
+    e[: d + 1] -= P[:, None] * (T[None, :, None, None] ** np.arange(d + 1)[:, None, None, None])
+    monomial = e * np.moveaxis(width[:, :, None] ** np.arange(D + 1), -1, 0)[..., None]
+    beta = np.abs(np.tensordot(_bernstein(D), monomial, axes=1))
+    mask = inside[:, :, None]
+    low = np.where(mask, np.maximum(np.abs(e[0]), beta[-1]), 0.0).max(axis=(1, 2))
+    high = np.where(mask, beta.max(axis=0), 0.0)  # (C, J, n)
+    worst = high.max(axis=(1, 2))
+    fits = worst <= tol
+    unsure = (low <= tol) & ~fits
+    if np.any(unsure):
+        c, j, q = np.nonzero(mask & (high > tol) & unsure[:, None, None])
+        exact = np.zeros(s.shape[0])
+        np.maximum.at(exact, c, _unit_maxima(monomial[:, c, j, q]))
+        fits |= unsure & (exact <= tol)
+    return fits, np.sqrt(low * worst)
 
 
 def deviation(
