@@ -120,8 +120,8 @@ class _Motion:
         self.traj, self.p = traj, traj.polynomial
         self.t0 = float(traj.t[0])
         self.end_ns = int(math.floor(traj.duration * _NS))  # ≤ the duration: t_0 + ns 10⁻⁹ within it
-        p = self.p  # the Taylor coefficients of each piece at its left break (d + 1, S, n)
-        self.left = taylor_at(p.taylor, (p.breaks[:-1] - p.origins)[:, None], p.degree)
+        p = self.p  # the Taylor coefficients of each piece at its left break (S, n, d + 1)
+        self.left = np.moveaxis(taylor_at(p.taylor, (p.breaks[:-1] - p.origins)[:, None], p.degree), 0, -1)
 
     def times(self, ns: np.ndarray) -> np.ndarray:
         """Return t_0 + ns · 10⁻⁹ [s], clipped to the trajectory's end, and the end itself for its ns."""
@@ -156,7 +156,7 @@ class _Motion:
         return deviation(self.p, self.times(ns), durations, states)
 
     def within(
-        self, a: int, start: np.ndarray, lengths: np.ndarray, tol: float
+        self, a: int, here: np.ndarray, start: np.ndarray, lengths: np.ndarray, tol: float
     ) -> tuple[np.ndarray, np.ndarray]:
         """Whether each quintic from a to a + lengths [ns] (increasing) is within tol; a size of its error.
 
@@ -181,6 +181,7 @@ class _Motion:
                 self.p,
                 self.left,
                 times[0],
+                here,
                 start,
                 ends[i:j],
                 lengths[i:j] / _NS,
@@ -203,13 +204,16 @@ class _Motion:
         """
         rest = self.end_ns - a
         start = self.states(np.array([a]))
+        t = float(self.times(np.array([a]))[0])
+        k = int(self.p.piece_of(t))  # p's Taylor coefficients at a (n, d + 1)
+        here = taylor_at(self.p.taylor[:, [k]], np.array([[t - self.p.origins[k]]]), self.p.degree)[:, 0].T
         good, bad, e_good, e_bad = 0, rest + 1, 0.0, np.inf
         lengths = np.rint(guess * 2.0 ** (np.arange(-3, 4) / 2)).astype(np.int64)
         while True:
             lengths = np.unique(np.clip(lengths, 1, rest))
             lengths = lengths[(lengths > good) & (lengths < bad)]
             if lengths.size:
-                fits, estimate = self.within(a, start, lengths, tol - _MARGIN)
+                fits, estimate = self.within(a, here, start, lengths, tol - _MARGIN)
                 failing = np.flatnonzero(~fits)
                 last = failing[0] if failing.size else lengths.shape[0]
                 if failing.size:

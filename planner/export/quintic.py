@@ -180,19 +180,43 @@ def _unit_maxima(unit: np.ndarray) -> np.ndarray:
     """Return the exact max over u ∈ [0, 1] of |Σ_i g_i uⁱ / i!| for Taylor coefficients g (D + 1, M): (M,).
 
     A stretch of width w mapped onto [0, 1] has the Taylor coefficients e_i wⁱ (the range of a
-    function does not depend on how its variable is scaled); the M polynomials are laid on
-    [m, m + 1] of one PiecewisePolynomial, whose exact range comes from the real roots of the
-    derivative (module docstring), :data:`_CHUNK` at a time.
+    function does not depend on how its variable is scaled). The max is at u = 0, u = 1 or a
+    real root of g' in between: the real parts of the eigenvalues of the companion matrix of
+    g' (degree D − 1 ≥ 4 here; every real part is used, so a root computed as a slightly
+    complex pair is not lost, and an extra point only gives an attained value). A g' whose
+    leading coefficient vanishes (or whose companion is not finite) is left to
+    :meth:`PiecewisePolynomial.ranges` (which drops the degree), :data:`_CHUNK` at a time.
     """
-    out = np.zeros(unit.shape[1])
-    for first in range(0, unit.shape[1], _CHUNK):
-        part = unit[:, first : first + _CHUNK]
+    D = unit.shape[0] - 1
+    out = np.maximum(np.abs(unit[0]), np.abs(_horner_unit(unit, np.ones((1, unit.shape[1])))[0]))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        c = unit[1:] / _FACTORIALS[:D, None]  # g' = Σ_i c_i uⁱ, increasing powers
+        companion = np.zeros((unit.shape[1], D - 1, D - 1))
+        companion[:, 0, :] = -(c[-2::-1] / c[-1]).T
+    companion[:, np.arange(1, D - 1), np.arange(D - 2)] = 1.0
+    finite = np.all(np.isfinite(companion), axis=(1, 2))
+    if np.any(finite):
+        roots = np.linalg.eigvals(companion[finite]).real.T  # (D − 1, M')
+        roots = np.where((roots > 0.0) & (roots < 1.0), roots, 0.0)
+        values = np.abs(_horner_unit(unit[:, finite], roots)).max(axis=0)
+        out[finite] = np.maximum(out[finite], values)
+    rest = np.flatnonzero(~finite)
+    for first in range(0, rest.shape[0], _CHUNK):
+        part = unit[:, rest[first : first + _CHUNK]]
         low, high = PiecewisePolynomial(np.arange(part.shape[1] + 1.0), part[:, :, None]).ranges(0)
-        out[first : first + part.shape[1]] = np.maximum(np.abs(low), np.abs(high))[:, 0]
+        out[rest[first : first + _CHUNK]] = np.maximum(np.abs(low), np.abs(high))[:, 0]
     return out
 
 
-def from_one_start(p, left, a, start, ends, durations, stop, tol) -> tuple[np.ndarray, np.ndarray]:
+def _horner_unit(g: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Return Σ_i g_i uⁱ / i! (Horner) for g (D + 1, M) at u (R, M): (R, M)."""
+    r = g[-1] + 0.0 * u
+    for i in range(g.shape[0] - 2, -1, -1):
+        r = g[i] + r * u / (i + 1)
+    return r
+
+
+def from_one_start(p, left, a, here, start, ends, durations, stop, tol) -> tuple[np.ndarray, np.ndarray]:
     """Decide exactly whether the quintics from one start a to each end are within tol of p.
 
     Candidate c runs from a to ``ends[c]`` [s] (increasing, > a) over ``durations[c]`` [s],
@@ -200,53 +224,65 @@ def from_one_start(p, left, a, start, ends, durations, stop, tol) -> tuple[np.nd
     cuts: a and p's breaks after it, up to the last end; on the stretch j from cut τ_j the
     difference of candidate c, in its normalized time, has the Taylor coefficients
     H_c^{(k)}(s_j) − T_cᵏ p^{(k)}(τ_j), s_j = (τ_j − a) / T_c, p's from ``left`` (the Taylor
-    coefficients of each piece at its left break, (d + 1, S, n)) but at a itself. Their
-    attained values and Bernstein upper bounds decide a candidate whose bounds are on one side
-    of tol; the exact range (:func:`_unit_maxima`) is taken only of the stretches of the others
-    whose upper bound exceeds tol.
+    coefficients of each piece at its left break, (S, n, d + 1)) but at a itself (``here``,
+    (n, d + 1): p's Taylor coefficients at a, of the piece that holds it). The values
+    at the cuts first: a candidate with one above tol is a misfit, and so the candidates after
+    the first such are not needed (the search keeps the lengths up to its first misfit). On
+    the others, the attained values and Bernstein upper bounds decide a candidate whose bounds
+    lie on one side of tol; the exact range (:func:`_unit_maxima`) is taken only of the
+    stretches of the rest whose upper bound exceeds tol.
 
     Returns
     -------
     fits : ndarray (C,) of bool
-        Whether the exact max over the candidate and its joints is ≤ tol.
+        Whether the exact max over the candidate and its joints is ≤ tol (False for those
+        after the first misfit at a cut).
     estimate : ndarray (C,) [rad]
-        √(attained · upper bound): a size of the candidate's error, for the next guess.
+        √(attained · upper bound): a size of the candidate's error, for the next guess (inf
+        for those after the first misfit at a cut, the attained value for that one).
     """
+    C, d, D = ends.shape[0], p.degree, max(5, p.degree)
     k0 = int(p.piece_of(a))
     k1 = max(int(np.searchsorted(p.breaks, ends[-1], side="left")), k0 + 1)
     cuts = np.concatenate([[a], p.breaks[k0 + 1 : k1]])  # (J,)
-    d, D = p.degree, max(5, p.degree)
-    here = taylor_at(p.taylor[:, [k0]], np.array([[a - p.origins[k0]]]), d)  # (d + 1, 1, n)
-    P = np.concatenate([here, left[:, k0 + 1 : k1]], axis=1)  # (d + 1, J, n)
+    P = np.concatenate([here[None], left[k0 + 1 : k1]])  # (J, n, d + 1)
     T = durations
-    s = (cuts[None, :] - a) / T[:, None]  # (C, J)
-    inside = cuts[None, :] < ends[:, None]
+    s = (cuts - a) / T[:, None]  # (C, J)
+    inside = cuts < ends[:, None]
     inside[:, 0] = True
-    width = np.where(
-        inside, (np.minimum(np.append(cuts[1:], np.inf)[None, :], ends[:, None]) - cuts) / T[:, None], 0.0
-    )
     B = normalized_taylor(T, np.broadcast_to(start, stop.shape), stop)  # (6, C, n)
-    # H_c^{(k)}(s) = Σ_m b_{k+m} s^m / m!: (C, J, m) @ (C, m, k n), one product per candidate
-    shifted = np.concatenate([B, np.zeros((5,) + B.shape[1:])])[np.add.outer(np.arange(6), np.arange(6))]
-    shifted = shifted.transpose(2, 1, 0, 3).reshape(s.shape[0], 6, 6 * p.n)  # (C, m, k n)
-    powers = s[:, :, None] ** np.arange(6) / _FACTORIALS[:6]  # (C, J, m)
-    e = np.zeros((D + 1,) + s.shape + (p.n,))  # (D + 1, C, J, n)
-    e[:6] = np.moveaxis((powers @ shifted).reshape(s.shape + (6, p.n)), 2, 0)
-    e[: d + 1] -= P[:, None] * (T[None, :, None, None] ** np.arange(d + 1)[:, None, None, None])
-    monomial = e * np.moveaxis(width[:, :, None] ** np.arange(D + 1), -1, 0)[..., None]
-    beta = np.abs(np.tensordot(_bernstein(D), monomial, axes=1))
-    mask = inside[:, :, None]
-    low = np.where(mask, np.maximum(np.abs(e[0]), beta[-1]), 0.0).max(axis=(1, 2))
-    high = np.where(mask, beta.max(axis=0), 0.0)  # (C, J, n)
-    worst = high.max(axis=(1, 2))
-    fits = worst <= tol
-    unsure = (low <= tol) & ~fits
+    powers = s[:, :, None] ** np.arange(6) / _FACTORIALS[:6]  # (C, J, 6)
+    at_cuts = np.abs(powers @ B.transpose(1, 0, 2) - P[None, :, :, 0]) * inside[:, :, None]  # (C, J, n)
+    attained = at_cuts.max(axis=(1, 2))
+    fits, estimate = np.zeros(C, dtype=bool), np.full(C, np.inf)
+    misfit = np.flatnonzero(attained > tol)
+    keep = int(misfit[0]) if misfit.size else C
+    if misfit.size:
+        estimate[keep] = attained[keep]
+    if keep == 0:
+        return fits, estimate
+    J = max(int(np.searchsorted(cuts, ends[keep - 1], side="left")), 1)
+    T, s, inside, powers = T[:keep], s[:keep, :J], inside[:keep, :J], powers[:keep, :J]
+    # H_c^{(k)}(s) = Σ_m b_{k+m} s^m / m!: (C, J, m) @ (C, m, n k), one product per candidate
+    padded = np.concatenate([B[:, :keep], np.zeros((5, keep, p.n))])
+    shifted = padded[np.add.outer(np.arange(6), np.arange(6))].transpose(2, 0, 3, 1).reshape(keep, 6, -1)
+    e = np.zeros((keep, J, p.n, D + 1))
+    e[..., :6] = (powers @ shifted).reshape(keep, J, p.n, 6)
+    e[..., : d + 1] -= P[None, :J] * (T[:, None, None, None] ** np.arange(d + 1))
+    width = (np.minimum(np.append(cuts[1:J], np.inf), ends[:keep, None]) - cuts[:J]) / T[:, None]
+    monomial = e * ((width * inside)[:, :, None, None] ** np.arange(D + 1)) * inside[:, :, None, None]
+    beta = np.abs(monomial @ _bernstein(D).T)  # (C, J, n, D + 1)
+    low = np.maximum(np.abs(monomial[..., 0]), beta[..., -1]).max(axis=(1, 2))
+    worst = beta.reshape(keep, -1).max(axis=1)
+    fits[:keep] = worst <= tol
+    unsure = (low <= tol) & (worst > tol)
     if np.any(unsure):
-        c, j, q = np.nonzero(mask & (high > tol) & unsure[:, None, None])
-        exact = np.zeros(s.shape[0])
-        np.maximum.at(exact, c, _unit_maxima(monomial[:, c, j, q]))
-        fits |= unsure & (exact <= tol)
-    return fits, np.sqrt(low * worst)
+        c, j, q = np.nonzero((beta.max(axis=-1) > tol) & unsure[:, None, None])
+        exact = np.zeros(keep)
+        np.maximum.at(exact, c, _unit_maxima(monomial[c, j, q].T))
+        fits[:keep] |= unsure & (exact <= tol)
+    estimate[:keep] = np.sqrt(low * worst)
+    return fits, estimate
 
 
 def deviation(
