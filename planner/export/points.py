@@ -51,6 +51,8 @@ _RESOLUTION_NS = 1_000
 _RESOLUTION = 1_000
 #: (candidate, stretch of p) pairs decided at once by the length search.
 _CHUNK = 20_000
+#: Offsets of the candidates about the predicted length, in the bracket's widths.
+_SPREAD = np.array([-0.5, -0.3, -0.18, -0.1, -0.06, -0.035, 0.0, 0.035, 0.06, 0.1, 0.18, 0.3, 0.5])
 #: [rad] A candidate fits when its exact bound is ≤ tol − _MARGIN: the points' bound, computed
 #: again for all segments at once by :func:`deviation` (its own rounding, ≲ 10⁻¹⁵ rad apart for
 #: joint values of a few radians), then stays ≤ tol.
@@ -250,9 +252,9 @@ def _candidates(good: int, bad: int, e_good: float, e_bad: float, rest: int, tol
         target = good * (tol / e_good) ** (1 / slope) if e_good > 0 else 0.5 * (good + bad)
     target = min(max(target, good), bad)
     fine = max(_RESOLUTION_NS, good // _RESOLUTION)
-    if bad - good > 30 * fine:  # a wide bracket: 13 candidates 1/24 of it apart about L*
-        return np.rint(target + (bad - good) / 24 * np.arange(-6, 7)).astype(np.int64)
-    cluster = np.rint(target + fine * np.arange(-4, 5)).astype(np.int64)
+    if bad - good > 30 * fine:  # a wide bracket: 13 candidates about L*, the nearest 1/28 of it apart
+        return np.rint(target + (bad - good) * _SPREAD).astype(np.int64)
+    cluster = np.rint(target + fine * np.arange(-2, 3)).astype(np.int64)
     return np.concatenate([cluster, good + (bad - good) * np.arange(1, 3) // 3])
 
 

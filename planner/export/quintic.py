@@ -72,6 +72,28 @@ def normalized_taylor(duration: np.ndarray, start: np.ndarray, end: np.ndarray) 
     return np.stack([q0, v0 * T, a0 * T**2, b3, b4, b5])
 
 
+#: b_3, b_4, b_5 of :func:`normalized_taylor` from (Δ, q̇_0 T, q̇_1 T, q̈_0 T², q̈_1 T²).
+_HIGH = np.array(
+    [
+        [60.0, -36.0, -24.0, -9.0, 3.0],
+        [-360.0, 192.0, 168.0, 36.0, -24.0],
+        [720.0, -360.0, -360.0, -60.0, 60.0],
+    ]
+)
+
+
+def _normalized_from(start: np.ndarray, duration: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Return :func:`normalized_taylor` (6, C, n) of quintics from one state start (3, 1, n) to end (3, C, n).
+
+    The same coefficients as one matrix product on (Δ, q̇_0 T, q̇_1 T, q̈_0 T², q̈_1 T²), Δ =
+    q_1 − q_0 taken first as there (the rounding differs only in the order of the sums).
+    """
+    T = duration[:, None]
+    (q0, v0, a0), (q1, v1, a1) = start, end
+    x = np.stack([q1 - q0, v0 * T, v1 * T, a0 * T**2, a1 * T**2])
+    return np.concatenate([np.broadcast_to(q0, q1.shape)[None], x[[1, 3]], np.tensordot(_HIGH, x, axes=1)])
+
+
 def quintic_taylor(duration: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
     """Return the Taylor coefficients at σ = 0 of the quintic Hermite of each segment.
 
@@ -250,7 +272,7 @@ def from_one_start(p, left, a, here, start, ends, durations, stop, tol) -> tuple
     s = (cuts - a) / T[:, None]  # (C, J)
     inside = cuts < ends[:, None]
     inside[:, 0] = True
-    B = normalized_taylor(T, np.broadcast_to(start, stop.shape), stop)  # (6, C, n)
+    B = _normalized_from(start, T, stop)  # (6, C, n)
     powers = s[:, :, None] ** np.arange(6) / _FACTORIALS[:6]  # (C, J, 6)
     at_cuts = np.abs(powers @ B.transpose(1, 0, 2) - P[None, :, :, 0]) * inside[:, :, None]  # (C, J, n)
     attained = at_cuts.max(axis=(1, 2))
@@ -277,7 +299,8 @@ def from_one_start(p, left, a, here, start, ends, durations, stop, tol) -> tuple
     fits[:keep] = worst <= tol
     unsure = (low <= tol) & (worst > tol)
     if np.any(unsure):
-        c, j, q = np.nonzero((beta.max(axis=-1) > tol) & unsure[:, None, None])
+        c, j, q = np.nonzero(beta[unsure].max(axis=-1) > tol)
+        c = np.flatnonzero(unsure)[c]
         exact = np.zeros(keep)
         np.maximum.at(exact, c, _unit_maxima(monomial[c, j, q].T))
         fits[:keep] |= unsure & (exact <= tol)
