@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 from pathlib import Path
 
@@ -131,6 +132,74 @@ def test_deviation_bounds_dense_sampling_and_is_attained(seed, pieces, segments)
         step = np.max(np.abs(np.diff(e, axis=0)), axis=0)  # what the grid may miss, near a jump of p
         assert np.all(bound[k] >= sampled - 1e-12)
         assert np.all(bound[k] <= sampled + 2 * step + 1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 8), st.integers(3, 7), st.sampled_from([1e-4, 1e-3, 1e-2]))
+def test_candidates_from_one_start_are_decided_as_dense_sampling_says(seed, pieces, degree, tol):
+    """The search's exact decisions (``from_one_start``) against 20,001 samples of each quintic.
+
+    A fit's sampled max is ≤ tol; a misfit's is ≥ tol less twice the grid's largest step;
+    decided up to the first misfit (the candidates after it are not needed by the search).
+    """
+    from planner.export.quintic import from_one_start, taylor_at
+
+    rng = np.random.default_rng(seed)
+    breaks = np.concatenate([[0.0], rng.uniform(0.2, 1.0, pieces)]).cumsum()
+    p = PiecewisePolynomial(breaks, rng.normal(size=(degree + 1, pieces, 2)) * 0.1)
+    a = float(rng.uniform(0.0, 0.5 * breaks[-1]))
+    ends = np.unique(rng.uniform(a + 1e-3, breaks[-1], 8))
+    left = np.moveaxis(taylor_at(p.taylor, (breaks[:-1] - p.origins)[:, None], degree), 0, -1)
+    k = int(p.piece_of(a))
+    here = taylor_at(p.taylor[:, [k]], np.array([[a - p.origins[k]]]), degree)[:, 0].T
+    start = np.stack([p(np.array([a]), nu) for nu in range(3)])
+    stop = np.stack([p(ends, nu) for nu in range(3)])
+    fits, _ = from_one_start(p, left, a, here, start, ends, ends - a, stop, tol)
+    for c, end in enumerate(ends):
+        t = np.linspace(a, end, 20_001)
+        e = np.abs(_hermite(end - a, (t - a) / (end - a), start[:, 0], stop[:, c]) - p(t))
+        sampled, step = e.max(), np.abs(np.diff(e, axis=0)).max()
+        if fits[c]:
+            assert sampled <= tol + 1e-12
+        else:
+            assert sampled + 2 * step >= tol - 1e-12
+            break
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(5, 8))
+def test_unit_maxima_are_the_exact_ranges(seed, degree):
+    """The exact max of |g| on [0, 1] from g's companion eigenvalues is PiecewisePolynomial.ranges'.
+
+    Coefficients over four decades, some leading ones zero (the degree drops: ranges takes those).
+    """
+    from planner.export.quintic import _unit_maxima
+
+    rng = np.random.default_rng(seed)
+    g = rng.normal(size=(degree + 1, 300)) * 10.0 ** rng.uniform(-3, 1, (degree + 1, 1))
+    g[-1, :30] = 0.0
+    low, high = PiecewisePolynomial(np.arange(301.0), g[:, :, None]).ranges(0)
+    expected = np.maximum(np.abs(low), np.abs(high))[:, 0]
+    np.testing.assert_allclose(_unit_maxima(g), expected, rtol=1e-14, atol=1e-15)
+    u = np.linspace(0.0, 1.0, 2001)[:, None]
+    sampled = np.abs(sum(g[i] * u**i / math.factorial(i) for i in range(degree + 1))).max(axis=0)
+    assert np.all(_unit_maxima(g) >= sampled * (1 - 1e-12) - 1e-15)
+
+
+def test_the_fewest_points_are_no_more_than_before_and_the_trajectory_s_states(
+    armar_min_jerk, panda_retimed, short_motion
+):
+    """At most the first exporter's counts (a sampled search, its proof shortening by 5 %): 15, 81, 8.
+
+    Each point's state is ``traj.at`` there, bit for bit (the search evaluates the polynomial
+    itself, with the same Horner steps), and the proven bound is within 1e-6 rad.
+    """
+    for traj, before in ((armar_min_jerk, 15), (panda_retimed, 81), (short_motion, 8)):
+        chosen = export.points(traj)
+        assert len(chosen) <= before
+        for mine, theirs in zip((chosen.q, chosen.qd, chosen.qdd), traj.at(chosen.t), strict=True):
+            np.testing.assert_array_equal(mine, theirs)
+        assert chosen.max_deviation <= 1e-6
 
 
 def _single_cubic(T: float = 0.8) -> pl.Trajectory:
