@@ -136,34 +136,39 @@ def test_deviation_bounds_dense_sampling_and_is_attained(seed, pieces, segments)
 
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.integers(1, 8), st.integers(3, 7), st.sampled_from([1e-4, 1e-3, 1e-2]))
-def test_candidates_from_one_start_are_decided_as_dense_sampling_says(seed, pieces, degree, tol):
-    """The search's exact decisions (``from_one_start``) against 20,001 samples of each quintic.
+def test_candidates_are_decided_as_dense_sampling_says(seed, pieces, degree, tol):
+    """The search's decisions (``decide``, two starts at once) against 20,001 samples of each quintic.
 
-    A fit's sampled max is ≤ tol; a misfit's is ≥ tol less twice the grid's largest step;
-    decided up to the first misfit (the candidates after it are not needed by the search).
+    A fit's sampled max is ≤ tol; a misfit's is ≥ 0.99 tol less twice the grid's largest step
+    (a misfit may be one whose attained value is within 1 % below tol); every start has a
+    decided candidate.
     """
-    from planner.export.quintic import from_one_start, taylor_at
+    from planner.export.quintic import decide, taylor_at
 
     rng = np.random.default_rng(seed)
     breaks = np.concatenate([[0.0], rng.uniform(0.2, 1.0, pieces)]).cumsum()
     p = PiecewisePolynomial(breaks, rng.normal(size=(degree + 1, pieces, 2)) * 0.1)
-    a = float(rng.uniform(0.0, 0.5 * breaks[-1]))
-    ends = np.unique(rng.uniform(a + 1e-3, breaks[-1], 8))
+    starts = np.sort(rng.uniform(0.0, 0.5 * breaks[-1], 2))
+    ends = [np.unique(rng.uniform(a + 1e-3, breaks[-1], 8)) for a in starts]
+    owner = np.repeat([0, 1], [len(x) for x in ends])
+    ends = np.concatenate(ends)
     left = np.moveaxis(taylor_at(p.taylor, (breaks[:-1] - p.origins)[:, None], degree), 0, -1)
-    k = int(p.piece_of(a))
-    here = taylor_at(p.taylor[:, [k]], np.array([[a - p.origins[k]]]), degree)[:, 0].T
-    start = np.stack([p(np.array([a]), nu) for nu in range(3)])
+    k = p.piece_of(starts)
+    here = np.moveaxis(taylor_at(p.taylor[:, k], (starts - p.origins[k])[:, None], degree), 0, -1)
+    first = np.stack([p(starts, nu) for nu in range(3)])
     stop = np.stack([p(ends, nu) for nu in range(3)])
-    fits, _ = from_one_start(p, left, a, here, start, ends, ends - a, stop, tol)
-    for c, end in enumerate(ends):
+    status, _ = decide(p, left, starts, here, first, owner, ends, ends - starts[owner], stop, tol)
+    for i in (0, 1):
+        assert np.any(status[owner == i] >= 0)
+    for c in np.flatnonzero(status >= 0):
+        a, end = starts[owner[c]], ends[c]
         t = np.linspace(a, end, 20_001)
-        e = np.abs(_hermite(end - a, (t - a) / (end - a), start[:, 0], stop[:, c]) - p(t))
+        e = np.abs(_hermite(end - a, (t - a) / (end - a), first[:, owner[c]], stop[:, c]) - p(t))
         sampled, step = e.max(), np.abs(np.diff(e, axis=0)).max()
-        if fits[c]:
+        if status[c] == 1:
             assert sampled <= tol + 1e-12
         else:
-            assert sampled + 2 * step >= tol - 1e-12
-            break
+            assert sampled + 2 * step >= 0.99 * tol - 1e-12
 
 
 @settings(max_examples=30, deadline=None)

@@ -30,7 +30,7 @@ import numpy as np
 
 from planner._checks import MAX_SAMPLES, check_instance, check_positive, check_size
 from planner.errors import NotConverged
-from planner.export.quintic import deviation, from_one_start, taylor_at
+from planner.export.quintic import decide, deviation, taylor_at
 from planner.trajectory import Trajectory
 
 __all__ = ["QuinticPoints", "points", "DEFAULT_TOL", "MIN_TOL", "MIN_RATE", "MAX_RATE"]
@@ -51,6 +51,12 @@ _RESOLUTION_NS = 1_000
 _RESOLUTION = 1_000
 #: (candidate, stretch of p) pairs decided at once by the length search.
 _CHUNK = 20_000
+#: Points found from the start alone before the rest is cut into chains.
+_PROBE = 8
+#: Points a chain is planned to take at least (so that its cut, at most one point more, costs
+#: at most 1 / _PER_CHAIN of the count), and the most chains.
+_PER_CHAIN = 100
+_MAX_CHAINS = 32
 #: Offsets of the candidates about the predicted length, in the bracket's widths.
 _SPREAD = np.array([-0.5, -0.3, -0.18, -0.1, -0.06, -0.035, 0.0, 0.035, 0.06, 0.1, 0.18, 0.3, 0.5])
 #: [rad] A candidate fits when its exact bound is ≤ tol − _MARGIN: the points' bound, computed
@@ -122,6 +128,7 @@ class _Motion:
         self.traj, self.p = traj, traj.polynomial
         self.t0 = float(traj.t[0])
         self.end_ns = int(math.floor(traj.duration * _NS))  # ≤ the duration: t_0 + ns 10⁻⁹ within it
+        self.tol = self.theta = 0.0  # [rad] the fewest points' tol, and tol − _MARGIN (set by _fewest)
         p = self.p  # the Taylor coefficients of each piece at its left break (S, n, d + 1)
         self.left = np.moveaxis(taylor_at(p.taylor, (p.breaks[:-1] - p.origins)[:, None], p.degree), 0, -1)
 
@@ -157,105 +164,173 @@ class _Motion:
         durations = np.diff(np.asarray(ns, dtype=np.int64)).astype(float) / _NS
         return deviation(self.p, self.times(ns), durations, states)
 
-    def within(
-        self, a: int, here: np.ndarray, start: np.ndarray, lengths: np.ndarray, tol: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Whether each quintic from a to a + lengths [ns] (increasing) is within tol; a size of its error.
+    def decide(self, chains: list[_Chain]) -> None:
+        """Decide the candidates of every chain's search at once and hand each its answers.
 
-        Exact (:func:`~planner.export.quintic.from_one_start`), on the candidates in order, at
-        most about :data:`_CHUNK` (candidate, stretch) pairs at a time and none after a chunk
-        with a misfit (the search takes the lengths up to the first misfit). Returns (fits (C,)
-        of bool, estimate (C,) [rad]); candidates not evaluated are misfits of estimate inf.
+        One :func:`~planner.export.quintic.decide` call for chains whose (candidate, stretch)
+        pairs add up to at most :data:`_CHUNK`; a chain with more alone, its candidates in
+        increasing prefixes, none after a prefix with a misfit.
         """
-        times = self.times(np.append(a, a + lengths))
-        ends = times[1:]
-        spans = np.searchsorted(self.p.breaks, ends, side="left") - np.searchsorted(
-            self.p.breaks, times[0], side="right"
+        spans = [self.spans(c) for c in chains]
+        batch: list[int] = []
+        size = 0
+        for i, chain in enumerate(chains):
+            cost = len(chain.search.lengths) * (int(spans[i].max()) + 1)
+            if cost > _CHUNK:
+                self._alone(chain, spans[i])
+                continue
+            if batch and size + cost > _CHUNK:
+                self._together([chains[j] for j in batch])
+                batch, size = [], 0
+            batch.append(i)
+            size += cost
+        if batch:
+            self._together([chains[j] for j in batch])
+
+    def spans(self, chain: _Chain) -> np.ndarray:
+        """Return the number of p's breaks inside each candidate segment of the chain's search."""
+        t = self.times(np.append(chain.a, chain.a + np.asarray(chain.search.lengths, dtype=np.int64)))
+        return np.searchsorted(self.p.breaks, t[1:], side="left") - np.searchsorted(
+            self.p.breaks, t[0], side="right"
         )
-        fits = np.zeros(lengths.shape[0], dtype=bool)
+
+    def _together(self, chains: list[_Chain]) -> None:
+        """Decide the candidates of chains in one call; each chain's search gets its answers."""
+        lengths = [np.asarray(c.search.lengths, dtype=np.int64) for c in chains]
+        owner = np.repeat(np.arange(len(chains)), [x.shape[0] for x in lengths])
+        ends = np.concatenate([c.a + x for c, x in zip(chains, lengths, strict=True)])
+        status, estimate = self._decide(chains, owner, ends)
+        first = 0
+        for chain, x in zip(chains, lengths, strict=True):
+            chain.search.update(status[first : first + x.shape[0]], estimate[first : first + x.shape[0]])
+            first += x.shape[0]
+
+    def _alone(self, chain: _Chain, spans: np.ndarray) -> None:
+        """Decide one chain's many candidates in increasing prefixes of at most :data:`_CHUNK` pairs."""
+        lengths = np.asarray(chain.search.lengths, dtype=np.int64)
+        status = np.full(lengths.shape[0], -1)
         estimate = np.full(lengths.shape[0], np.inf)
         i = 0
         while i < lengths.shape[0]:
             j = i + 1
-            while j < lengths.shape[0] and (max(spans[j], 0) + 1) * (j + 1 - i) <= _CHUNK:
+            while j < lengths.shape[0] and (max(int(spans[j]), 0) + 1) * (j + 1 - i) <= _CHUNK:
                 j += 1
-            fits[i:j], estimate[i:j] = from_one_start(
-                self.p,
-                self.left,
-                times[0],
-                here,
-                start,
-                ends[i:j],
-                lengths[i:j] / _NS,
-                self.evaluate(ends[i:j], 3),
-                tol,
-            )
-            if not np.all(fits[i:j]):
+            owner = np.zeros(j - i, dtype=np.int64)
+            status[i:j], estimate[i:j] = self._decide([chain], owner, chain.a + lengths[i:j])
+            if np.any(status[i:j] == 0):
                 break
             i = j
-        return fits, estimate
+        chain.search.update(status, estimate)
 
-    def longest(self, a: int, guess: int, tol: float) -> int:
-        """Return the longest segment length [ns] from a within tol (≥ 1 ns; module docstring).
+    def _decide(self, chains: list[_Chain], owner: np.ndarray, ends_ns: np.ndarray):
+        """Return :func:`~planner.export.quintic.decide` of candidates ending at ends_ns [ns]."""
+        starts_ns = np.array([c.a for c in chains], dtype=np.int64)
+        ends = self.times(ends_ns)
+        return decide(
+            self.p,
+            self.left,
+            self.times(starts_ns),
+            np.stack([c.here for c in chains]),
+            np.concatenate([c.first for c in chains], axis=1),
+            owner,
+            ends,
+            (ends_ns - starts_ns[owner]) / _NS,
+            self.evaluate(ends, 3),
+            self.theta,
+        )
 
-        Each round decides candidate lengths exactly (:meth:`within`) and keeps the last fit
-        before the first misfit (good) and that misfit (bad). The first round: guess · 2^(j/2),
-        j = −4 … 4; then a cluster about the length where the error, interpolated as a power of
-        the length between good and bad (the 6th by default: a quintic's error order), reaches
-        tol, and the bracket's quarters; until good is the end or bad − good ≤ max(1 µs, 0.1 %).
-        """
-        rest = self.end_ns - a
-        start = self.states(np.array([a]))
-        t = float(self.times(np.array([a]))[0])
-        k = int(self.p.piece_of(t))  # p's Taylor coefficients at a (n, d + 1)
-        here = taylor_at(self.p.taylor[:, [k]], np.array([[t - self.p.origins[k]]]), self.p.degree)[:, 0].T
-        good, bad, e_good, e_bad = 0, rest + 1, 0.0, np.inf
-        lengths = np.rint(guess * 2.0 ** (np.arange(-3, 4) / 2)).astype(np.int64)
-        while True:
-            lengths = np.unique(np.clip(lengths, 1, rest))
-            lengths = lengths[(lengths > good) & (lengths < bad)]
-            if lengths.size:
-                fits, estimate = self.within(a, here, start, lengths, tol - _MARGIN)
-                failing = np.flatnonzero(~fits)
-                last = failing[0] if failing.size else lengths.shape[0]
-                if failing.size:
-                    bad, e_bad = int(lengths[last]), float(estimate[last])
-                if last:
-                    good, e_good = int(lengths[last - 1]), float(estimate[last - 1])
-            if good == rest or (good > 0 and bad - good <= max(_RESOLUTION_NS, good // _RESOLUTION)):
-                return good
-            if bad == 1:
-                raise NotConverged(
-                    f"the quintic between points 1 ns apart at t = {self.t0 + a / _NS:.9g} s strays "
-                    f"more than tol = {tol:.3g} rad from the motion: is it continuous there?",
-                    status="not_reproduced",
-                    solver="export",
-                )
-            lengths = _candidates(good, bad, e_good, e_bad, rest, tol)
+    def begin(self, chains: list[_Chain]) -> None:
+        """Start a search at each chain's point: its state and p's Taylor coefficients there."""
+        t = self.times(np.array([c.a for c in chains], dtype=np.int64))
+        states = self.evaluate(t, 3)
+        k = self.p.piece_of(t)
+        here = taylor_at(
+            self.p.taylor[:, k], (t - self.p.origins[k])[:, None], self.p.degree
+        )  # (d + 1, K, n)
+        for i, chain in enumerate(chains):
+            chain.first, chain.here = states[:, i : i + 1], here[:, i].T
+            chain.search = _Search(chain.stop - chain.a, chain.guess, where=float(t[i]), tol=self.tol)
 
 
-def _candidates(good: int, bad: int, e_good: float, e_bad: float, rest: int, tol: float) -> np.ndarray:
-    """Return the next candidate lengths [ns] of :meth:`_Motion.longest` from its bracket (good, bad).
+class _Chain:
+    """Points from ``a`` on, up to ``stop`` [ns]: the greedy furthest reach of one stretch of the motion."""
 
-    The error e(L) taken as a power of the length: its exponent from the bracket's two
-    estimates, 6 without both; the candidates are about L* where e(L*) = tol.
+    def __init__(self, a: int, stop: int, guess: int):
+        self.a, self.stop, self.guess, self.out = a, stop, guess, [a]
+        self.search: _Search
+        self.first: np.ndarray
+        self.here: np.ndarray
+        self.searching = False
+
+
+class _Search:
+    """The length search from one point (module docstring): a bracket good < bad [ns] and the next candidates.
+
+    ``lengths`` (increasing) are to be decided; :meth:`update` takes the answers, keeps the
+    furthest fit as good and the first misfit after it as bad, and sets the next ``lengths``,
+    or ``result`` when good is the rest or bad − good ≤ max(1 µs, 0.1 % of good).
     """
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        if bad > rest:  # all fit so far: extend from good
-            factor = np.clip((tol / e_good) ** (1 / 6), 1.1, 64.0) if e_good > 0 else 64.0
-            return np.rint(good * factor * 2.0 ** (np.arange(-2, 5) / 2)).astype(np.int64)
+
+    def __init__(self, rest: int, guess: int, *, where: float, tol: float):
+        self.rest, self.where, self.tol = rest, where, tol
+        self.good, self.bad, self.e_good, self.e_bad = 0, rest + 1, 0.0, math.inf
+        self.result: int | None = None
+        self.lengths = self._inside([guess * 2.0 ** (j / 2) for j in range(-3, 4)])
+
+    def _inside(self, values) -> list[int]:
+        """Return the distinct integer lengths in [1, rest] strictly between good and bad, increasing."""
+        kept = sorted({min(max(int(round(v)), 1), self.rest) for v in values})
+        kept = [v for v in kept if self.good < v < self.bad]
+        return kept or [(self.good + self.bad) // 2]
+
+    def update(self, status: np.ndarray, estimate: np.ndarray) -> None:
+        """Take the answers for ``lengths``: 1 fit, 0 misfit, −1 not decided (:func:`decide`)."""
+        answers, sizes = status.tolist(), estimate.tolist()
+        fits = [i for i, v in enumerate(answers) if v == 1]
+        after = fits[-1] + 1 if fits else 0
+        if fits:
+            self.good, self.e_good = self.lengths[fits[-1]], sizes[fits[-1]]
+        misfits = [i for i in range(after, len(answers)) if answers[i] == 0]
+        if misfits:
+            self.bad, self.e_bad = self.lengths[misfits[0]], sizes[misfits[0]]
+        good, bad = self.good, self.bad
+        if good == self.rest or (good > 0 and bad - good <= max(_RESOLUTION_NS, good // _RESOLUTION)):
+            self.result = good
+        elif bad == 1:
+            raise NotConverged(
+                f"the quintic between points 1 ns apart at t = {self.where:.9g} s strays "
+                f"more than tol = {self.tol:.3g} rad from the motion: is it continuous there?",
+                status="not_reproduced",
+                solver="export",
+            )
+        else:
+            self.lengths = self._inside(self._next())
+
+    def _next(self) -> list[float]:
+        """Return the next candidates: about L* where e(L*) = tol, e taken as a power of the length.
+
+        Its exponent from the bracket's two estimates (6 without both: a quintic's error
+        order); all fit so far: from good on; none: below bad.
+        """
+        good, bad, e_good, e_bad, tol = self.good, self.bad, self.e_good, self.e_bad, self.tol
+        if bad > self.rest:  # all fit so far: extend from good
+            factor = min(max((tol / e_good) ** (1 / 6), 1.1), 64.0) if e_good > 0 else 64.0
+            return [good * factor * 2.0 ** (j / 2) for j in range(-2, 5)]
         if good == 0:  # none fits: shrink from bad
-            factor = np.clip((tol / e_bad) ** (1 / 6), 1 / 64, 0.9) if np.isfinite(e_bad) else 1 / 8
-            return np.rint(bad * factor * 2.0 ** (np.arange(-4, 3) / 2)).astype(np.int64)
-        slope = math.log(e_bad / e_good) / math.log(bad / good) if 0 < e_good < e_bad < np.inf else 6.0
-        slope = slope if np.isfinite(slope) and slope > 0.5 else 6.0
+            factor = (
+                min(max((tol / e_bad) ** (1 / 6), 1 / 64), 0.9)
+                if math.isfinite(e_bad) and e_bad > 0
+                else 1 / 8
+            )
+            return [bad * factor * 2.0 ** (j / 2) for j in range(-4, 3)]
+        slope = math.log(e_bad / e_good) / math.log(bad / good) if 0 < e_good < e_bad < math.inf else 6.0
+        slope = slope if slope > 0.5 else 6.0
         target = good * (tol / e_good) ** (1 / slope) if e_good > 0 else 0.5 * (good + bad)
-    target = min(max(target, good), bad)
-    fine = max(_RESOLUTION_NS, good // _RESOLUTION)
-    if bad - good > 30 * fine:  # a wide bracket: 13 candidates about L*, the nearest 1/28 of it apart
-        return np.rint(target + (bad - good) * _SPREAD).astype(np.int64)
-    cluster = np.rint(target + fine * np.arange(-2, 3)).astype(np.int64)
-    return np.concatenate([cluster, good + (bad - good) * np.arange(1, 3) // 3])
+        target = min(max(target, good), bad)
+        fine = max(_RESOLUTION_NS, good // _RESOLUTION)
+        if bad - good > 30 * fine:  # a wide bracket: 13 candidates about L*, the nearest 1/28 of it apart
+            return [target + (bad - good) * x for x in _SPREAD]
+        return [target + fine * j for j in range(-2, 3)] + [good + (bad - good) * j / 3 for j in (1, 2)]
 
 
 def points(traj: Trajectory, *, rate=None, tol=DEFAULT_TOL) -> QuinticPoints:
@@ -314,15 +389,45 @@ def points(traj: Trajectory, *, rate=None, tol=DEFAULT_TOL) -> QuinticPoints:
 
 
 def _fewest(motion: _Motion, tol: float) -> np.ndarray:
-    """Return the point times [ns] of the greedy furthest reach (module docstring)."""
+    """Return the point times [ns] of the greedy furthest reach (module docstring).
+
+    The first :data:`_PROBE` points from the start alone; then, when the rest would take more
+    than 2 · :data:`_PER_CHAIN` points at their mean length, the rest is cut evenly into up to
+    :data:`_MAX_CHAINS` stretches with a point at each cut, whose greedy reaches run together
+    (each round decides all their candidates at once): at most one point more per cut.
+    """
     if motion.end_ns == 0:
         return np.zeros(1, dtype=np.int64)
-    out, a = [0], 0
-    guess = max(1, motion.end_ns // 16)
-    while a < motion.end_ns:
-        check_size(len(out) + 1, "points within tol", cap=MAX_SAMPLES)
-        step = motion.longest(a, guess, tol)
-        a += step
-        out.append(a)
-        guess = step
-    return np.array(out, dtype=np.int64)
+    motion.tol, motion.theta = tol, tol - _MARGIN
+    head = _Chain(0, motion.end_ns, max(1, motion.end_ns // 16))
+    _run(motion, [head], limit=_PROBE)
+    chains = [head]
+    if head.a < motion.end_ns:
+        mean = head.a / (len(head.out) - 1)
+        count = int(min(max((motion.end_ns - head.a) / mean / _PER_CHAIN, 1), _MAX_CHAINS))
+        cuts = [head.a + (motion.end_ns - head.a) * i // count for i in range(count + 1)]
+        head.stop = cuts[1]
+        chains += [_Chain(cuts[i], cuts[i + 1], head.guess) for i in range(1, count)]
+        _run(motion, chains, limit=None)
+    out = [n for chain in chains for n in chain.out[1:]]
+    return np.array([0, *out], dtype=np.int64)
+
+
+def _run(motion: _Motion, chains: list[_Chain], *, limit: int | None) -> None:
+    """Advance the chains' greedy reaches to their stops (or ``limit`` points each), rounds in lockstep."""
+    active = [c for c in chains if c.a < c.stop]
+    while active:
+        fresh = [c for c in active if not c.searching]
+        if fresh:
+            motion.begin(fresh)
+            for c in fresh:
+                c.searching = True
+        motion.decide(active)
+        for c in active:
+            if c.search.result is not None:
+                c.a += c.search.result
+                c.guess = c.search.result
+                c.out.append(c.a)
+                c.searching = False
+                check_size(sum(len(x.out) for x in chains), "points within tol", cap=MAX_SAMPLES)
+        active = [c for c in active if c.a < c.stop and (limit is None or len(c.out) <= limit)]

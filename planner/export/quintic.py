@@ -38,6 +38,11 @@ __all__ = ["normalized_taylor", "quintic_taylor", "deviation"]
 #: Stretches of one PiecewisePolynomial built by :func:`deviation` (its breaks stay far below
 #: the polynomial's cap, and the root finding's arrays small).
 _CHUNK = 20_000
+#: Candidates of a start decided fully: those just before its first misfit at a cut.
+_WINDOW = 3
+#: (low, high) / tol within which a candidate's attained value and upper bound are close enough to
+#: call it a misfit without its exact range.
+_TIGHT = (0.99, 1.005)
 _FACTORIALS = np.array([math.factorial(i) for i in range(16)], dtype=float)
 
 
@@ -83,7 +88,7 @@ _HIGH = np.array(
 
 
 def _normalized_from(start: np.ndarray, duration: np.ndarray, end: np.ndarray) -> np.ndarray:
-    """Return :func:`normalized_taylor` (6, C, n) of quintics from one state start (3, 1, n) to end (3, C, n).
+    """Return :func:`normalized_taylor` (6, C, n) of quintics from states start to end (3, C, n).
 
     The same coefficients as one matrix product on (Δ, q̇_0 T, q̇_1 T, q̈_0 T², q̈_1 T²), Δ =
     q_1 − q_0 taken first as there (the rounding differs only in the order of the sums).
@@ -91,7 +96,7 @@ def _normalized_from(start: np.ndarray, duration: np.ndarray, end: np.ndarray) -
     T = duration[:, None]
     (q0, v0, a0), (q1, v1, a1) = start, end
     x = np.stack([q1 - q0, v0 * T, v1 * T, a0 * T**2, a1 * T**2])
-    return np.concatenate([np.broadcast_to(q0, q1.shape)[None], x[[1, 3]], np.tensordot(_HIGH, x, axes=1)])
+    return np.concatenate([q0[None], x[[1, 3]], np.tensordot(_HIGH, x, axes=1)])
 
 
 def quintic_taylor(duration: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
@@ -238,74 +243,96 @@ def _horner_unit(g: np.ndarray, u: np.ndarray) -> np.ndarray:
     return r
 
 
-def from_one_start(p, left, a, here, start, ends, durations, stop, tol) -> tuple[np.ndarray, np.ndarray]:
-    """Decide exactly whether the quintics from one start a to each end are within tol of p.
+def decide(p, left, starts, here, first, owner, ends, durations, stop, tol) -> tuple[np.ndarray, np.ndarray]:
+    """Decide exactly whether quintics from a few starts to their candidate ends are within tol of p.
 
-    Candidate c runs from a to ``ends[c]`` [s] (increasing, > a) over ``durations[c]`` [s],
-    from the state ``start`` (3, 1, n) to ``stop[:, c]`` (3, C, n). All candidates share the
-    cuts: a and p's breaks after it, up to the last end; on the stretch j from cut τ_j the
-    difference of candidate c, in its normalized time, has the Taylor coefficients
-    H_c^{(k)}(s_j) − T_cᵏ p^{(k)}(τ_j), s_j = (τ_j − a) / T_c, p's from ``left`` (the Taylor
-    coefficients of each piece at its left break, (S, n, d + 1)) but at a itself (``here``,
-    (n, d + 1): p's Taylor coefficients at a, of the piece that holds it). The values
-    at the cuts first: a candidate with one above tol is a misfit, and so the candidates after
-    the first such are not needed (the search keeps the lengths up to its first misfit). On
-    the others, the attained values and Bernstein upper bounds decide a candidate whose bounds
-    lie on one side of tol; the exact range (:func:`_unit_maxima`) is taken only of the
-    stretches of the rest whose upper bound exceeds tol.
+    Candidate m runs from ``starts[owner[m]]`` to ``ends[m]`` [s] over ``durations[m]`` [s],
+    from the state ``first[:, owner[m]]`` ((3, K, n): (q, q̇, q̈) at the K starts) to
+    ``stop[:, m]`` ((3, M, n)); a start's candidates come in increasing order, owners in
+    increasing order. The candidates of a start share its cuts: the start and p's breaks after
+    it; on the stretch j from cut τ_j the difference of candidate m, in its normalized time,
+    has the Taylor coefficients H_m^{(k)}(s_j) − T_mᵏ p^{(k)}(τ_j), s_j = (τ_j − a) / T_m, p's
+    from ``left`` (the Taylor coefficients of each piece at its left break, (S, n, d + 1)) but
+    at the start itself (``here``, (K, n, d + 1): of the piece that holds it). The values at
+    the cuts first (a lower bound of the max): a start's first candidate with one above tol is
+    a misfit, and only the :data:`_WINDOW` candidates before it are decided fully (the search
+    wants the furthest fit and the misfit after it). On those, the attained values and
+    Bernstein upper bounds decide a candidate whose bounds lie on one side of tol; the exact
+    range (:func:`_unit_maxima`) is taken only of the stretches of the rest whose upper bound
+    exceeds tol.
 
     Returns
     -------
-    fits : ndarray (C,) of bool
-        Whether the exact max over the candidate and its joints is ≤ tol (False for those
-        after the first misfit at a cut).
-    estimate : ndarray (C,) [rad]
-        √(attained · upper bound): a size of the candidate's error, for the next guess (inf
-        for those after the first misfit at a cut, the attained value for that one).
+    status : ndarray (M,) of int
+        1: the exact max over the candidate and its joints is ≤ tol; 0: it is not; −1: not
+        decided. Decided per start: its first misfit at a cut, and fully the :data:`_WINDOW`
+        candidates before it (before the end when none is), where the furthest fit is.
+    estimate : ndarray (M,) [rad]
+        √(attained · upper bound): a size of the decided candidates' error, for the next guess
+        (the attained value for a misfit at a cut; inf for those not decided).
     """
-    C, d, D = ends.shape[0], p.degree, max(5, p.degree)
-    k0 = int(p.piece_of(a))
-    k1 = max(int(np.searchsorted(p.breaks, ends[-1], side="left")), k0 + 1)
-    cuts = np.concatenate([[a], p.breaks[k0 + 1 : k1]])  # (J,)
-    P = np.concatenate([here[None], left[k0 + 1 : k1]])  # (J, n, d + 1)
+    M, d, D, n = ends.shape[0], p.degree, max(5, p.degree), p.n
+    k0 = p.piece_of(starts)  # (K,)
+    count = np.maximum(np.searchsorted(p.breaks, ends, side="left") - k0[owner], 1)  # stretches (M,)
+    J = int(count.max())
+    brk = np.minimum(k0[:, None] + np.arange(J), p.pieces - 1)  # (K, J): the piece of each stretch
+    cuts = np.where(np.arange(J) == 0, starts[:, None], p.breaks[brk])  # (K, J)
+    P = left[brk]  # (K, J, n, d + 1)
+    P[:, 0] = here
     T = durations
-    s = (cuts - a) / T[:, None]  # (C, J)
-    inside = cuts < ends[:, None]
-    inside[:, 0] = True
-    B = _normalized_from(start, T, stop)  # (6, C, n)
-    powers = s[:, :, None] ** np.arange(6) / _FACTORIALS[:6]  # (C, J, 6)
-    at_cuts = np.abs(powers @ B.transpose(1, 0, 2) - P[None, :, :, 0]) * inside[:, :, None]  # (C, J, n)
+    s = (cuts[owner] - starts[owner, None]) / T[:, None]  # (M, J)
+    inside = np.arange(J) < count[:, None]
+    B = _normalized_from(first[:, owner], T, stop)  # (6, M, n)
+    powers = np.empty(s.shape + (6,))  # s^i / i! (M, J, 6)
+    powers[..., 0] = 1.0
+    for i in range(1, 6):
+        powers[..., i] = powers[..., i - 1] * s / i
+    value = B[5][:, None, :] / 120.0  # H_m(s_j) (M, J, n), Horner
+    for i in range(4, -1, -1):
+        value = value * s[:, :, None] + B[i][:, None, :] / _FACTORIALS[i]
+    at_cuts = np.abs(value - P[owner, :, :, 0]) * inside[:, :, None]
     attained = at_cuts.max(axis=(1, 2))
-    fits, estimate = np.zeros(C, dtype=bool), np.full(C, np.inf)
-    misfit = np.flatnonzero(attained > tol)
-    keep = int(misfit[0]) if misfit.size else C
-    if misfit.size:
-        estimate[keep] = attained[keep]
-    if keep == 0:
-        return fits, estimate
-    J = max(int(np.searchsorted(cuts, ends[keep - 1], side="left")), 1)
-    T, s, inside, powers = T[:keep], s[:keep, :J], inside[:keep, :J], powers[:keep, :J]
-    # H_c^{(k)}(s) = Σ_m b_{k+m} s^m / m!: (C, J, m) @ (C, m, n k), one product per candidate
-    padded = np.concatenate([B[:, :keep], np.zeros((5, keep, p.n))])
-    shifted = padded[np.add.outer(np.arange(6), np.arange(6))].transpose(2, 0, 3, 1).reshape(keep, 6, -1)
-    e = np.zeros((keep, J, p.n, D + 1))
-    e[..., :6] = (powers @ shifted).reshape(keep, J, p.n, 6)
-    e[..., : d + 1] -= P[None, :J] * (T[:, None, None, None] ** np.arange(d + 1))
-    width = (np.minimum(np.append(cuts[1:J], np.inf), ends[:keep, None]) - cuts[:J]) / T[:, None]
+    estimate = np.full(M, np.inf)
+    index = np.arange(M)
+    group = np.cumsum(np.r_[True, owner[1:] != owner[:-1]]) - 1  # the start's rank (M,)
+    heads = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    tails = np.r_[heads[1:], M]  # one past each start's last candidate
+    first_bad = np.minimum.reduceat(np.where(attained > tol, index, M), heads)  # per start
+    status = np.full(M, -1)
+    bad = np.minimum(first_bad, tails)  # the first misfit at a cut, or one past the last candidate
+    status[first_bad[first_bad < M]] = 0
+    estimate[first_bad[first_bad < M]] = attained[first_bad[first_bad < M]]
+    keep = index[(index < bad[group]) & (index >= np.maximum(bad - _WINDOW, heads)[group])]
+    if keep.size == 0:
+        return status, estimate
+    o, T, J = owner[keep], T[keep], int(count[keep].max())
+    s, inside, powers = s[keep, :J], inside[keep, :J], powers[keep, :J]
+    # H_m^{(k)}(s) = Σ_i b_{k+i} s^i / i!: (M, J, i) @ (M, i, n k), one product per candidate
+    padded = np.concatenate([B[:, keep], np.zeros((5, keep.shape[0], n))])
+    shifted = (
+        padded[np.add.outer(np.arange(6), np.arange(6))].transpose(2, 0, 3, 1).reshape(keep.shape[0], 6, -1)
+    )
+    e = np.zeros((keep.shape[0], J, n, D + 1))
+    e[..., :6] = (powers @ shifted).reshape(keep.shape[0], J, n, 6)
+    e[..., : d + 1] -= P[o, :J] * (T[:, None, None, None] ** np.arange(d + 1))
+    following = np.concatenate([cuts[o, 1:J], np.full((keep.shape[0], 1), np.inf)], axis=1)
+    width = (np.minimum(following, ends[keep, None]) - cuts[o, :J]) / T[:, None]
     monomial = e * ((width * inside)[:, :, None, None] ** np.arange(D + 1)) * inside[:, :, None, None]
-    beta = np.abs(monomial @ _bernstein(D).T)  # (C, J, n, D + 1)
+    beta = np.abs(monomial @ _bernstein(D).T)  # (M', J, n, D + 1)
     low = np.maximum(np.abs(monomial[..., 0]), beta[..., -1]).max(axis=(1, 2))
-    worst = beta.reshape(keep, -1).max(axis=1)
-    fits[:keep] = worst <= tol
-    unsure = (low <= tol) & (worst > tol)
-    if np.any(unsure):
+    worst = beta.reshape(keep.shape[0], -1).max(axis=1)
+    ok = worst <= tol
+    # bounds both within 1 % of tol: taken as a misfit (the furthest fit is then at most ~0.2 %
+    # longer, since the error grows about as the 6th power of the length), no roots needed
+    unsure = np.flatnonzero((low <= tol) & ~ok & ((worst > _TIGHT[1] * tol) | (low < _TIGHT[0] * tol)))
+    if unsure.size:
         c, j, q = np.nonzero(beta[unsure].max(axis=-1) > tol)
-        c = np.flatnonzero(unsure)[c]
-        exact = np.zeros(keep)
-        np.maximum.at(exact, c, _unit_maxima(monomial[c, j, q].T))
-        fits[:keep] |= unsure & (exact <= tol)
-    estimate[:keep] = np.sqrt(low * worst)
-    return fits, estimate
+        exact = np.zeros(keep.shape[0])
+        np.maximum.at(exact, unsure[c], _unit_maxima(monomial[unsure[c], j, q].T))
+        ok[unsure] = exact[unsure] <= tol
+    status[keep] = ok
+    estimate[keep] = np.sqrt(low * worst)
+    return status, estimate
 
 
 def deviation(
