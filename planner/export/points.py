@@ -8,13 +8,17 @@ point time is within the trajectory, so ``traj.at`` takes each read back).
 
 * **as few points as needed** (``rate`` None): from each point, the next is put as late as
   the quintic between them (:mod:`planner.export.quintic`) stays within ``tol`` of the
-  motion. Every candidate length is decided exactly
-  (:func:`~planner.export.quintic.from_one_start`: attained values and Bernstein upper bounds
-  on the stretches between p's breaks, the exact range only where they leave it open), many
-  per round: a geometric bracket about the last segment's length, then candidates about the
+  motion (:class:`_Search`). Candidate lengths are decided on the exact bound's terms
+  (:func:`~planner.export.quintic.decide`: attained values and Bernstein upper bounds on the
+  stretches between p's breaks, the exact range only where they leave it open), 5 to 13 a
+  round: a geometric bracket about the last segment's length, then candidates about the
   length where the error, interpolated as a power of the length, reaches tol, until the
   bracket is within 1 µs or 0.1 %. Greedy furthest reach: a segment is never shortened for a
-  later one's sake; the bound of the points is computed again at the end and checked;
+  later one's sake. After the first :data:`_PROBE` points, a long rest is cut evenly into
+  chains of about :data:`_PER_CHAIN` points with a point at each cut (at most one point more
+  per cut), whose searches run in lockstep: each round decides the candidates of all chains
+  in one call (:func:`_run`). The bound of all segments is computed again at the end and
+  checked against tol;
 * **uniform** (``rate`` f [Hz]): n_k = round(k · 10⁹ / f) for every k with n_k ≤ the
   duration, and the end appended when it is not on that grid.
 
@@ -58,7 +62,7 @@ _PROBE = 8
 _PER_CHAIN = 100
 _MAX_CHAINS = 32
 #: Offsets of the candidates about the predicted length, in the bracket's widths.
-_SPREAD = np.array([-0.5, -0.3, -0.18, -0.1, -0.06, -0.035, 0.0, 0.035, 0.06, 0.1, 0.18, 0.3, 0.5])
+_SPREAD = (-0.5, -0.3, -0.18, -0.1, -0.06, -0.035, 0.0, 0.035, 0.06, 0.1, 0.18, 0.3, 0.5)
 #: [rad] A candidate fits when its exact bound is ≤ tol − _MARGIN: the points' bound, computed
 #: again for all segments at once by :func:`deviation` (its own rounding, ≲ 10⁻¹⁵ rad apart for
 #: joint values of a few radians), then stays ≤ tol.
