@@ -265,6 +265,19 @@ def test_every_point_time_read_back_is_within_the_trajectory(whole_ns, fraction,
     np.testing.assert_allclose(message["points"][-1]["positions"], traj.q[-1], atol=0)
 
 
+def test_two_cubics_take_two_segments_ending_on_their_break():
+    """Five samples over 100 s: the not-a-knot spline is one cubic on [0, 50] s and one on [50, 100] s.
+
+    A quintic reproduces a cubic, so the fewest points are 0, 50 s and 100 s (held out: the
+    search stopped 12 ms short of the break, within its 0.1 %, and took a fourth point).
+    """
+    t = np.linspace(0.0, 100.0, 5)
+    traj = pl.Trajectory(t, np.column_stack([np.sin(t / 10), t**2 / 1e4]))
+    chosen = export.points(traj)
+    assert chosen.ns.tolist() == [0, 50 * NS, 100 * NS]
+    assert chosen.max_deviation < 1e-12
+
+
 def test_a_motion_with_a_jump_is_refused():
     cubic = _single_cubic().cubic
     jerk = np.array([[4.0, -3.0], [4.0, -3.0]])

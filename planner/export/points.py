@@ -133,6 +133,7 @@ class _Motion:
         self.t0 = float(traj.t[0])
         self.end_ns = int(math.floor(traj.duration * _NS))  # ≤ the duration: t_0 + ns 10⁻⁹ within it
         self.tol = self.theta = 0.0  # [rad] the fewest points' tol, and tol − _MARGIN (set by _fewest)
+        self.break_ns = np.rint((self.p.breaks - self.t0) * _NS).astype(np.int64)  # p's breaks [ns]
         p = self.p  # the Taylor coefficients of each piece at its left break (S, n, d + 1)
         self.left = np.moveaxis(taylor_at(p.taylor, (p.breaks[:-1] - p.origins)[:, None], p.degree), 0, -1)
 
@@ -253,7 +254,14 @@ class _Motion:
         )  # (d + 1, K, n)
         for i, chain in enumerate(chains):
             chain.first, chain.here = states[:, i : i + 1], here[:, i].T
-            chain.search = _Search(chain.stop - chain.a, chain.guess, where=float(t[i]), tol=self.tol)
+            chain.search = _Search(
+                chain.a,
+                chain.stop - chain.a,
+                chain.guess,
+                breaks=self.break_ns,
+                where=float(t[i]),
+                tol=self.tol,
+            )
 
 
 class _Chain:
@@ -271,12 +279,14 @@ class _Search:
     """The length search from one point (module docstring): a bracket good < bad [ns] and the next candidates.
 
     ``lengths`` (increasing) are to be decided; :meth:`update` takes the answers, keeps the
-    furthest fit as good and the first misfit after it as bad, and sets the next ``lengths``,
-    or ``result`` when good is the rest or bad − good ≤ max(1 µs, 0.1 % of good).
+    furthest fit as good and the first misfit after it as bad, and sets the next ``lengths``
+    (with the two breaks of p nearest to the predicted length inside the bracket, ``breaks``
+    [ns] from the trajectory's start, a the point's), or ``result`` when good is the rest or
+    bad − good ≤ max(1 µs, 0.1 % of good).
     """
 
-    def __init__(self, rest: int, guess: int, *, where: float, tol: float):
-        self.rest, self.where, self.tol = rest, where, tol
+    def __init__(self, a: int, rest: int, guess: int, *, breaks: np.ndarray, where: float, tol: float):
+        self.a, self.rest, self.breaks, self.where, self.tol = a, rest, breaks, where, tol
         self.good, self.bad, self.e_good, self.e_bad = 0, rest + 1, 0.0, math.inf
         self.result: int | None = None
         self.lengths = self._inside([guess * 2.0 ** (j / 2) for j in range(-3, 4)])
@@ -332,9 +342,15 @@ class _Search:
         target = good * (tol / e_good) ** (1 / slope) if e_good > 0 else 0.5 * (good + bad)
         target = min(max(target, good), bad)
         fine = max(_RESOLUTION_NS, good // _RESOLUTION)
+        # p's breaks nearest to L* inside the bracket: a segment that ends on one may be exact
+        inside = self.breaks[
+            np.searchsorted(self.breaks, self.a + good + 1) : np.searchsorted(self.breaks, self.a + bad)
+        ]
+        nearest = inside[np.argsort(np.abs(inside - (self.a + target)))[:2]] - self.a
         if bad - good > 30 * fine:  # a wide bracket: 13 candidates about L*, the nearest 1/28 of it apart
-            return [target + (bad - good) * x for x in _SPREAD]
-        return [target + fine * j for j in range(-2, 3)] + [good + (bad - good) * j / 3 for j in (1, 2)]
+            return [target + (bad - good) * x for x in _SPREAD] + nearest.tolist()
+        cluster = [target + fine * j for j in range(-2, 3)] + [good + (bad - good) * j / 3 for j in (1, 2)]
+        return cluster + nearest.tolist()
 
 
 def points(traj: Trajectory, *, rate=None, tol=DEFAULT_TOL) -> QuinticPoints:
