@@ -176,28 +176,31 @@ class _Motion:
         pairs add up to at most :data:`_CHUNK`; a chain with more alone, its candidates in
         increasing prefixes, none after a prefix with a misfit.
         """
-        spans = [self.spans(c) for c in chains]
-        batch: list[int] = []
+        sizes = [len(c.search.lengths) for c in chains]
+        owner = np.repeat(np.arange(len(chains)), sizes)
+        starts = self.times(np.array([c.a for c in chains], dtype=np.int64))
+        ends = self.times(
+            np.concatenate([c.a + np.asarray(c.search.lengths, dtype=np.int64) for c in chains])
+        )
+        spans = (
+            np.searchsorted(self.p.breaks, ends, side="left")
+            - np.searchsorted(self.p.breaks, starts, side="right")[owner]
+        )  # p's breaks inside each candidate segment
+        heads = np.cumsum(sizes) - sizes
+        costs = (np.maximum.reduceat(spans, heads) + 1) * sizes
+        batch: list[_Chain] = []
         size = 0
         for i, chain in enumerate(chains):
-            cost = len(chain.search.lengths) * (int(spans[i].max()) + 1)
-            if cost > _CHUNK:
-                self._alone(chain, spans[i])
+            if costs[i] > _CHUNK:
+                self._alone(chain, spans[heads[i] : heads[i] + sizes[i]])
                 continue
-            if batch and size + cost > _CHUNK:
-                self._together([chains[j] for j in batch])
+            if batch and size + costs[i] > _CHUNK:
+                self._together(batch)
                 batch, size = [], 0
-            batch.append(i)
-            size += cost
+            batch.append(chain)
+            size += int(costs[i])
         if batch:
-            self._together([chains[j] for j in batch])
-
-    def spans(self, chain: _Chain) -> np.ndarray:
-        """Return the number of p's breaks inside each candidate segment of the chain's search."""
-        t = self.times(np.append(chain.a, chain.a + np.asarray(chain.search.lengths, dtype=np.int64)))
-        return np.searchsorted(self.p.breaks, t[1:], side="left") - np.searchsorted(
-            self.p.breaks, t[0], side="right"
-        )
+            self._together(batch)
 
     def _together(self, chains: list[_Chain]) -> None:
         """Decide the candidates of chains in one call; each chain's search gets its answers."""
