@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 from pathlib import Path
 
@@ -133,6 +134,79 @@ def test_deviation_bounds_dense_sampling_and_is_attained(seed, pieces, segments)
         assert np.all(bound[k] <= sampled + 2 * step + 1e-12)
 
 
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 8), st.integers(3, 7), st.sampled_from([1e-4, 1e-3, 1e-2]))
+def test_candidates_are_decided_as_dense_sampling_says(seed, pieces, degree, tol):
+    """The search's decisions (``decide``, two starts at once) against 20,001 samples of each quintic.
+
+    A fit's sampled max is ≤ tol; a misfit's is ≥ 0.99 tol less twice the grid's largest step
+    (a misfit may be one whose attained value is within 1 % below tol); every start has a
+    decided candidate.
+    """
+    from planner.export.quintic import decide, taylor_at
+
+    rng = np.random.default_rng(seed)
+    breaks = np.concatenate([[0.0], rng.uniform(0.2, 1.0, pieces)]).cumsum()
+    p = PiecewisePolynomial(breaks, rng.normal(size=(degree + 1, pieces, 2)) * 0.1)
+    starts = np.sort(rng.uniform(0.0, 0.5 * breaks[-1], 2))
+    ends = [np.unique(rng.uniform(a + 1e-3, breaks[-1], 8)) for a in starts]
+    owner = np.repeat([0, 1], [len(x) for x in ends])
+    ends = np.concatenate(ends)
+    left = np.moveaxis(taylor_at(p.taylor, (breaks[:-1] - p.origins)[:, None], degree), 0, -1)
+    k = p.piece_of(starts)
+    here = np.moveaxis(taylor_at(p.taylor[:, k], (starts - p.origins[k])[:, None], degree), 0, -1)
+    first = np.stack([p(starts, nu) for nu in range(3)])
+    stop = np.stack([p(ends, nu) for nu in range(3)])
+    status, _ = decide(p, left, starts, here, first, owner, ends, ends - starts[owner], stop, tol)
+    for i in (0, 1):
+        assert np.any(status[owner == i] >= 0)
+    for c in np.flatnonzero(status >= 0):
+        a, end = starts[owner[c]], ends[c]
+        t = np.linspace(a, end, 20_001)
+        e = np.abs(_hermite(end - a, (t - a) / (end - a), first[:, owner[c]], stop[:, c]) - p(t))
+        sampled, step = e.max(), np.abs(np.diff(e, axis=0)).max()
+        if status[c] == 1:
+            assert sampled <= tol + 1e-12
+        else:
+            assert sampled + 2 * step >= 0.99 * tol - 1e-12
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(5, 8))
+def test_unit_maxima_are_the_exact_ranges(seed, degree):
+    """The exact max of |g| on [0, 1] from g's companion eigenvalues is PiecewisePolynomial.ranges'.
+
+    Coefficients over four decades, some leading ones zero (the degree drops: ranges takes those).
+    """
+    from planner.export.quintic import _unit_maxima
+
+    rng = np.random.default_rng(seed)
+    g = rng.normal(size=(degree + 1, 300)) * 10.0 ** rng.uniform(-3, 1, (degree + 1, 1))
+    g[-1, :30] = 0.0
+    low, high = PiecewisePolynomial(np.arange(301.0), g[:, :, None]).ranges(0)
+    expected = np.maximum(np.abs(low), np.abs(high))[:, 0]
+    np.testing.assert_allclose(_unit_maxima(g), expected, rtol=1e-14, atol=1e-15)
+    u = np.linspace(0.0, 1.0, 2001)[:, None]
+    sampled = np.abs(sum(g[i] * u**i / math.factorial(i) for i in range(degree + 1))).max(axis=0)
+    assert np.all(_unit_maxima(g) >= sampled * (1 - 1e-12) - 1e-15)
+
+
+def test_the_fewest_points_are_no_more_than_before_and_the_trajectory_s_states(
+    armar_min_jerk, panda_retimed, short_motion
+):
+    """At most the first exporter's counts (a sampled search, its proof shortening by 5 %): 15, 81, 8.
+
+    Each point's state is ``traj.at`` there, bit for bit (the search evaluates the polynomial
+    itself, with the same Horner steps), and the proven bound is within 1e-6 rad.
+    """
+    for traj, before in ((armar_min_jerk, 15), (panda_retimed, 81), (short_motion, 8)):
+        chosen = export.points(traj)
+        assert len(chosen) <= before
+        for mine, theirs in zip((chosen.q, chosen.qd, chosen.qdd), traj.at(chosen.t), strict=True):
+            np.testing.assert_array_equal(mine, theirs)
+        assert chosen.max_deviation <= 1e-6
+
+
 def _single_cubic(T: float = 0.8) -> pl.Trajectory:
     """One cubic piece, kept exact (its knot states), sampled at 101 times."""
     q0, v0, a0, u = np.array([0.3, -0.2]), np.array([0.5, 0.1]), np.array([-1.0, 2.0]), np.array([4.0, -3.0])
@@ -189,6 +263,19 @@ def test_every_point_time_read_back_is_within_the_trajectory(whole_ns, fraction,
     q = traj.at(times)[0]  # raises if a time is past the end
     np.testing.assert_allclose(np.array([p["positions"] for p in message["points"]])[:-1], q[:-1], atol=1e-12)
     np.testing.assert_allclose(message["points"][-1]["positions"], traj.q[-1], atol=0)
+
+
+def test_two_cubics_take_two_segments_ending_on_their_break():
+    """Five samples over 100 s: the not-a-knot spline is one cubic on [0, 50] s and one on [50, 100] s.
+
+    A quintic reproduces a cubic, so the fewest points are 0, 50 s and 100 s (held out: the
+    search stopped 12 ms short of the break, within its 0.1 %, and took a fourth point).
+    """
+    t = np.linspace(0.0, 100.0, 5)
+    traj = pl.Trajectory(t, np.column_stack([np.sin(t / 10), t**2 / 1e4]))
+    chosen = export.points(traj)
+    assert chosen.ns.tolist() == [0, 50 * NS, 100 * NS]
+    assert chosen.max_deviation < 1e-12
 
 
 def test_a_motion_with_a_jump_is_refused():
