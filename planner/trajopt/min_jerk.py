@@ -656,10 +656,22 @@ def _solve_through(
     xtol = 1e-8 if pb.solver == "ipopt" else 1e-10
     best = {} if best is None else best
     # through free configurations at a limit, a search that fails takes a shorter budget
-    budget = _PINNED_EVALUATIONS if _pinned(pb, free).any() else 200
+    budget = _PINNED_EVALUATIONS if _pinned(pb, free).any() else None
+    # a stop's V has a kink at every knot (planner.trajopt.via.search)
+    kinks, N = np.array([v.stop for v in pb.via]), pb.layout.intervals
     try:
         s, solves = (
-            search(evaluate, s0, free, xtol=xtol, model=model, best=best, max_evaluations=budget)
+            search(
+                evaluate,
+                s0,
+                free,
+                xtol=xtol,
+                model=model,
+                best=best,
+                max_evaluations=budget,
+                kinks=kinks,
+                intervals=N,
+            )
             if free.any()
             else (s0, 1)
         )
@@ -669,7 +681,11 @@ def _solve_through(
             raise
         s1, on_knots = snapped
         rest = free & ~on_knots
-        s, solves = search(evaluate, s1, rest, xtol=xtol, model=model) if rest.any() else (s1, 1)
+        s, solves = (
+            search(evaluate, s1, rest, xtol=xtol, model=model, kinks=kinks, intervals=N)
+            if rest.any()
+            else (s1, 1)
+        )
         solves = len(seen)  # the distinct solves of both searches
         info["via_on_knots"] = np.flatnonzero(on_knots).tolist()
     x, mult, record, f = solve_at(s)
@@ -900,7 +916,12 @@ def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
         return seen[key]
 
     # the times to 1e-9 (normalized): the cost is stationary there, its error O(1e-18)
-    s, solves = search(lambda s: reduced_at(s)[1:4], s0, free, xtol=1e-9) if free.any() else (s0, 1)
+    kinks, N = np.array(stops), layout.intervals
+    s, solves = (
+        search(lambda s: reduced_at(s)[1:4], s0, free, xtol=1e-9, kinks=kinks, intervals=N)
+        if free.any()
+        else (s0, 1)
+    )
     Z, f_reduced, _, curvature, _ = reduced_at(s)
     if not all(arm.within_limits(z, tol=0.0) for z in Z.T):
         raise _NotReduced

@@ -81,6 +81,7 @@ __all__ = [
     "VIA_SLACK",
     "Via",
     "aimed",
+    "budget",
     "checked_vias",
     "locate",
     "search",
@@ -405,6 +406,45 @@ class _Gaps:
         return s, J
 
 
+def budget(free: int, xtol: float) -> int:
+    """Return the most solves [count] a search over ``free`` free times to resolution ``xtol`` takes.
+
+    r (⌈log₂(1 / xtol)⌉ + 1) for r = ``free``: bisecting one time alone on the sign of its
+    exact derivative halves its bracket (0, 1) per solve, ⌈log₂(1 / xtol)⌉ solves to xtol
+    (normalized), and the r times one after another r of those; + 1 per time for the one-sided
+    derivative of a time held on a knot (:func:`search`). Newton's and BFGS's steps converge
+    faster than bisection (quadratically, superlinearly) where V is smooth: a search that has
+    not converged within this is not converging, and is stopped. r = 5 at xtol = 1e-8 (IPOPT's
+    searches): 140 solves; at 1e-10 (the QP's): 175.
+    """
+    return free * (int(np.ceil(np.log2(1.0 / xtol))) + 1)
+
+
+class _Kink(Exception):
+    """A kink minimum of V bracketed along one time: hold it on the knot (:func:`search`)."""
+
+    def __init__(self, s: np.ndarray, found: np.ndarray, via: int, knot: int):
+        super().__init__(via, knot)
+        self.s, self.found, self.via, self.knot = s, found, via, knot
+
+
+def on_knot(j: int, intervals: int, *, side: int = 1) -> float:
+    """Return the normalized time of knot ``j`` on interval j (``side`` 1) or j − 1 (−1), by :func:`locate`.
+
+    j / N itself when its rounding lands on that side, else the next float toward it: the
+    right-hand value (interval j, τ = 0) or the left-hand one (interval j − 1, τ = h_s) of the
+    cubic's third derivative there.
+    """
+    s = j / intervals
+    if side > 0:
+        while locate(s, intervals)[0] < j:
+            s = float(np.nextafter(s, 2.0))
+    else:
+        while locate(s, intervals)[0] >= j:
+            s = float(np.nextafter(s, -1.0))
+    return s
+
+
 def search(
     evaluate: Callable[[np.ndarray], tuple],
     s0: np.ndarray,
@@ -412,9 +452,11 @@ def search(
     *,
     step: float = 0.05,
     xtol: float = 1e-10,
-    max_evaluations: int = 200,
+    max_evaluations: int | None = None,
     model=None,
     best: dict | None = None,
+    kinks: np.ndarray | None = None,
+    intervals: int | None = None,
 ) -> tuple[np.ndarray, int]:
     """Minimize V(s) over the free via times: Newton or BFGS on the gap variables of :class:`_Gaps`.
 
@@ -433,32 +475,122 @@ def search(
     search gets the joint cost's at its optimum) whose inverse, mapped to z and scaled to V
     at the first update (Shanno), starts BFGS instead of the identity. ``best``: a dict that
     keeps {"V", "s"} of the least V solved so far (what a failed search found: a guess).
-    Returns (s, evaluations).
+
+    ``kinks`` (m,): the times whose V has a kink at every knot of the ``intervals`` uniform
+    intervals (a stop: its acceleration row's derivative in s is the cubic's jerk, constant
+    per interval, so ∂V/∂s_v jumps there; the module docstring). A smooth step cannot
+    converge to a minimum at such a kink: it steps across it and back (the iiwa 14 through
+    three stops at its reach, tests/via_edge.py ``edge_case("iiwa14", 0, "reach", times="free",
+    stop=True)``, the joint QP's search: 200 solves, its gradient 4e7–1.3e8 on alternate
+    sides of three knots to the end). So when a solve on one side of knot j finds V falling
+    toward it (∂V/∂s_v < 0 on interval j − 1 and > 0 on interval j), that time is held on the
+    knot and the others searched again; at the end each held time's one-sided derivatives
+    (one more solve, every held time on its left side) must show the kink minimum,
+    ∂⁻V/∂s_v ≤ 0 ≤ ∂⁺V/∂s_v, else it is released (not to be held on that knot again) and
+    the search goes on. What is returned is thus stationary in every direction: the step
+    test for the others, the one-sided signs for the held ones. Each knot of a time is held
+    at most once, so the holds end.
+
+    Returns (s, distinct solves).
 
     Raises
     ------
     NotConverged
-        The start cannot be solved, no step decreases V along a descent direction while
-        it is not stationary, or more than ``max_evaluations`` solves.
+        The start cannot be solved, or more than ``max_evaluations`` solves (default
+        :func:`budget` of the free times and ``xtol``), naming the via points whose times
+        still moved (status "via_search").
+    """
+    free = np.asarray(free, dtype=bool)
+    kinks = free & (np.zeros_like(free) if kinks is None else np.asarray(kinks, dtype=bool))
+    limit = budget(int(free.sum()), xtol) if max_evaluations is None else max_evaluations
+    memo: dict[bytes, tuple] = {}
+    moving = free.copy()  # the times the last accepted step moved by more than xtol
+
+    def solve(s):
+        key = np.asarray(s, dtype=float).tobytes()
+        if key not in memo:
+            if len(memo) >= limit:
+                names = ", ".join(f"via[{i}]" for i in np.flatnonzero(moving if moving.any() else free))
+                raise NotConverged(
+                    f"the free times of {names} did not converge in {limit} solves (the budget of "
+                    f"{int(free.sum())} free times to {xtol:g}, planner.trajopt.via.budget)",
+                    status="via_search",
+                    solver="bfgs",
+                )
+            try:
+                out = evaluate(s)
+            except SolverError as exc:  # a failed solve counts, and is not tried again
+                memo[key] = exc
+                raise
+            memo[key] = out
+            if best is not None and float(out[0]) < best.get("V", np.inf):
+                best.update(V=float(out[0]), s=np.array(s))
+        out = memo[key]
+        if isinstance(out, SolverError):
+            raise out
+        return out
+
+    def solved(s) -> bool:
+        """Whether the motion at s solves (a solver's error: no, the budget's: raised)."""
+        try:
+            solve(s)
+        except NotConverged as exc:
+            if exc.status == "via_search":
+                raise
+            return False
+        except SolverError:
+            return False
+        return True
+
+    s = np.array(s0, dtype=float)
+    # a time with a kink that starts on a knot (a search's answer, its guess here) starts held
+    held = (
+        kinks
+        & (intervals is not None)
+        & (np.abs(s * (intervals or 1) - np.round(s * (intervals or 1))) <= 1e-9)
+    )
+    refused: set = set()
+    while True:
+        try:
+            s = _descend(solve, s, free & ~held, step, xtol, model, kinks & ~held, intervals, refused, moving)
+        except _Kink as kink:
+            refused.add((kink.via, kink.knot))
+            s = kink.found  # the search goes on from where it found the kink (its solves are kept) ...
+            if solved(kink.s):  # ... or from the knot
+                s, held[kink.via] = kink.s, True
+            continue
+        if not held.any():
+            return s, len(memo)
+        assert intervals is not None  # a time is held on a knot only with them
+        left = s.copy()
+        for v in np.flatnonzero(held):
+            left[v] = on_knot(locate(float(s[v]), intervals)[0], intervals, side=-1)
+        released = held.copy()
+        if solved(left):
+            right_rate, left_rate = np.asarray(solve(s)[1]), np.asarray(solve(left)[1])
+            released &= ~((left_rate <= 0.0) & (right_rate >= 0.0))
+        if not released.any():
+            return s, len(memo)
+        held &= ~released
+
+
+def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused, moving) -> np.ndarray:
+    """Run :func:`search`'s Newton/BFGS iteration over the times ``free`` from ``s0``; return s.
+
+    Raises :class:`_Kink` when a solve brackets a kink minimum of a time of ``kinks`` at a knot
+    not in ``refused`` ((via, knot) pairs); ``moving`` (m,) is set to the times the last
+    accepted step moved by more than ``xtol``.
     """
     gaps = _Gaps(s0, free)
-    count = [0]
 
-    def value(z):
+    def value(z, exact=None):
         s, J = gaps.times(z)
-        count[0] += 1
-        if count[0] > max_evaluations:
-            raise NotConverged(
-                f"the free via times did not converge in {max_evaluations} solves",
-                status="via_search",
-                solver="bfgs",
-            )
-        out = evaluate(s)
-        if best is not None and float(out[0]) < best.get("V", np.inf):
-            best.update(V=float(out[0]), s=np.array(s))
-        g = J.T @ np.asarray(out[1], dtype=float)
+        s = s if exact is None else exact  # the start as given (its solve kept), not its rounding
+        out = solve(s)
+        rate = np.asarray(out[1], dtype=float)
+        g = J.T @ rate
         curvature = None if len(out) < 3 or out[2] is None else J.T @ np.asarray(out[2], dtype=float) @ J
-        return float(out[0]), g, s, J, curvature
+        return float(out[0]), g, s, J, curvature, rate
 
     def newton_direction(g, curvature):
         """−C⁻¹ g for a positive definite curvature C (Cholesky), else None."""
@@ -470,8 +602,24 @@ def search(
             return None
         return -np.linalg.solve(L.T, np.linalg.solve(L, g))
 
+    def kink(s, rate, s_new, rate_new) -> None:
+        """Raise _Kink when s and s_new lie on the two sides of a knot where V falls toward it."""
+        for v in np.flatnonzero(kinks):
+            (a, ra), (b, rb) = sorted(
+                [
+                    (locate(float(s[v]), intervals)[0], rate[v]),
+                    (locate(float(s_new[v]), intervals)[0], rate_new[v]),
+                ]
+            )
+            if b - a != 1 or not (ra < 0.0 < rb) or (v, b) in refused:
+                continue
+            held = s.copy()
+            held[v] = on_knot(b, intervals)
+            if np.min(np.diff(np.r_[0.0, held, 1.0])) > MIN_GAP:
+                raise _Kink(held, s, int(v), b)
+
     z = gaps.start()
-    V, g, s, J, C = value(z)
+    V, g, s, J, C, rate = value(z, np.array(s0, dtype=float))
     H = None  # inverse Hessian approximation in z
     rescale = False  # H is the model's inverse, to be scaled to V at the first update
     if model is not None:
@@ -487,13 +635,21 @@ def search(
                 H, d, rescale = None, -g, False
         move = float(np.max(np.abs(J @ d))) if d.size else 0.0
         if move <= xtol:
-            return s, count[0]
+            return s
         alpha = min(1.0, step / move) if (H is None or rescale) and not newton else 1.0
         if newton:
             alpha = min(1.0, NEWTON_STEP / move)
+        solved = False  # whether any trial of this line search solved
         while True:
+            if alpha * move <= xtol and solved:
+                return s
             if alpha * move <= xtol:
-                return s, count[0]
+                raise NotConverged(
+                    f"no motion solves along the step of the free times of {_named(J @ d, xtol)} "
+                    f"down to {xtol:g} (normalized)",
+                    status="via_search",
+                    solver="bfgs",
+                )
             try:
                 trial = value(z + alpha * d)
             except NotConverged as exc:
@@ -502,6 +658,9 @@ def search(
                 trial = None
             except SolverError:
                 trial = None
+            if trial is not None:
+                solved = True
+                kink(s, rate, trial[2], trial[5])
             if trial is not None and trial[0] <= V + 1e-4 * alpha * (g @ d):
                 break
             # near the optimum V changes less than its own error (the solves meet their rows
@@ -515,7 +674,7 @@ def search(
             ):
                 break
             alpha *= 0.5
-        V_new, g_new, s_new, J_new, C_new = trial
+        V_new, g_new, s_new, J_new, C_new, rate_new = trial
         dz, dg = alpha * d, g_new - g
         curvature = float(dz @ dg)
         if curvature > 1e-12 * float(np.linalg.norm(dz) * np.linalg.norm(dg)):
@@ -526,7 +685,13 @@ def search(
             rho = 1.0 / curvature
             E = np.eye(z.size) - rho * np.outer(dz, dg)
             H = E @ H @ E.T + rho * np.outer(dz, dz)
-        done = float(np.max(np.abs(s_new - s))) <= xtol
-        z, V, g, s, J, C = z + dz, V_new, g_new, s_new, J_new, C_new
+        moving[:] = np.abs(s_new - s) > xtol
+        done = not moving.any()
+        z, V, g, s, J, C, rate = z + dz, V_new, g_new, s_new, J_new, C_new, rate_new
         if done:
-            return s, count[0]
+            return s
+
+
+def _named(move: np.ndarray, xtol: float) -> str:
+    """Return "via[i], via[j]" for the times whose ``move`` (m,) exceeds ``xtol``."""
+    return ", ".join(f"via[{i}]" for i in np.flatnonzero(np.abs(move) > xtol))
