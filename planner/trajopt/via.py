@@ -39,7 +39,17 @@ motion with the via times s fixed is differentiable in s (envelope theorem, L = 
 
 with λ⁰, λ¹, λ² the multipliers of the via's rows on q(s_v), q'(s_v), q''(s_v) (the
 derivative of each row in s is the next derivative of the cubic), so every solve gives V
-and its exact gradient. The search (:func:`search`) runs on unconstrained variables that
+and its exact gradient. Except at the knots for a stop: its row on q''(s_v) has the
+derivative q'''(s_v) = u_k, the jerk of the interval, which jumps at every knot, so V has a
+kink there, its one-sided derivatives those of the two intervals (measured: −1.3e7 and
++7.4e7 at a knot where the joint QP's search through three stops of the iiwa 14 at its
+reach ended); the minimum over a stop's time is often at such a kink. The search holds such
+a time on the knot and proves the kink minimum by the one-sided derivatives. Its solves are
+bounded by :func:`budget`, r (⌈log₂(1 / xtol)⌉ + 1) for r free times to the resolution
+xtol; beyond it the search raises NotConverged naming the via points whose times still
+moved. What it returns is stationary (every free time's last step below xtol, or a held
+time's one-sided derivatives of opposite signs), never the best of an unfinished search.
+The search (:func:`search`) runs on unconstrained variables that
 keep the order of the list and a gap of :data:`MIN_GAP` (softmax weights of the gaps
 between given times): Newton's method where the solve also gives the Hessian of V in the
 times (the joint cost: :meth:`planner.trajopt.reduced.ReducedCost.hessian` through fixed
@@ -543,12 +553,12 @@ def search(
         return True
 
     s = np.array(s0, dtype=float)
-    # a time with a kink that starts on a knot (a search's answer, its guess here) starts held
-    held = (
-        kinks
-        & (intervals is not None)
-        & (np.abs(s * (intervals or 1) - np.round(s * (intervals or 1))) <= 1e-9)
-    )
+    # a time with a kink that starts on a knot (a search's answer, its guess here) starts held there
+    held = np.zeros_like(free)
+    if intervals is not None:
+        held = kinks & (np.abs(s * intervals - np.round(s * intervals)) <= 1e-9)
+        for v in np.flatnonzero(held):
+            s[v] = on_knot(int(np.round(s[v] * intervals)), intervals)
     refused: set = set()
     while True:
         try:
