@@ -514,13 +514,15 @@ def search(
     kinks = free & (np.zeros_like(free) if kinks is None else np.asarray(kinks, dtype=bool))
     limit = budget(int(free.sum()), xtol) if max_evaluations is None else max_evaluations
     memo: dict[bytes, tuple] = {}
-    moving = free.copy()  # the times the last accepted step moved by more than xtol
+    moves: list[np.ndarray] = []  # per accepted step, the times it moved by more than xtol
 
     def solve(s):
         key = np.asarray(s, dtype=float).tobytes()
         if key not in memo:
             if len(memo) >= limit:
-                names = ", ".join(f"via[{i}]" for i in np.flatnonzero(moving if moving.any() else free))
+                # the times still moving: in any of the last r accepted steps (r free times)
+                recent = np.any(moves[-int(free.sum()) :], axis=0) if moves else free
+                names = ", ".join(f"via[{i}]" for i in np.flatnonzero(recent if recent.any() else free))
                 raise NotConverged(
                     f"the free times of {names} did not converge in {limit} solves (the budget of "
                     f"{int(free.sum())} free times to {xtol:g}, planner.trajopt.via.budget)",
@@ -562,7 +564,7 @@ def search(
     refused: set = set()
     while True:
         try:
-            s = _descend(solve, s, free & ~held, step, xtol, model, kinks & ~held, intervals, refused, moving)
+            s = _descend(solve, s, free & ~held, step, xtol, model, kinks & ~held, intervals, refused, moves)
         except _Kink as kink:
             refused.add((kink.via, kink.knot))
             s = kink.found  # the search goes on from where it found the kink (its solves are kept) ...
@@ -584,12 +586,12 @@ def search(
         held &= ~released
 
 
-def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused, moving) -> np.ndarray:
+def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused, moves) -> np.ndarray:
     """Run :func:`search`'s Newton/BFGS iteration over the times ``free`` from ``s0``; return s.
 
     Raises :class:`_Kink` when a solve brackets a kink minimum of a time of ``kinks`` at a knot
-    not in ``refused`` ((via, knot) pairs); ``moving`` (m,) is set to the times the last
-    accepted step moved by more than ``xtol``.
+    not in ``refused`` ((via, knot) pairs); appends to ``moves`` the mask (m,) of the times
+    each accepted step moved by more than ``xtol``.
     """
     gaps = _Gaps(s0, free)
 
@@ -695,8 +697,8 @@ def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused, movi
             rho = 1.0 / curvature
             E = np.eye(z.size) - rho * np.outer(dz, dg)
             H = E @ H @ E.T + rho * np.outer(dz, dz)
-        moving[:] = np.abs(s_new - s) > xtol
-        done = not moving.any()
+        moves.append(np.abs(s_new - s) > xtol)
+        done = not moves[-1].any()
         z, V, g, s, J, C, rate = z + dz, V_new, g_new, s_new, J_new, C_new, rate_new
         if done:
             return s

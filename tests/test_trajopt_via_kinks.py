@@ -1,0 +1,118 @@
+"""The free-time search at a stop's kinks and within its budget (planner.trajopt.via.search).
+
+A stop's cost V(s) has a kink at every knot (its acceleration row's derivative in s is the
+interval's jerk); the search holds a time falling toward a knot from both sides on it and
+proves the kink minimum by the one-sided derivatives. Truths here: a function of known
+minimizer with a kink of known one-sided slopes, and the motion's cost at given times around
+the answer (each free time moved to either side must not lower it).
+
+Before (main at 14faace), measured with via_edge.joint_case(name, seed, 0.05, stop=True,
+times="free"), the three arms, seeds 0–3: 11 of 12 NotConverged after 200 QP solves (the 12th
+in 141); after, all 12 in 14–25 solves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_trajopt_via_edge import verified
+from via_edge import joint_case
+
+from planner.errors import NotConverged
+from planner.trajopt import Via, min_jerk
+from planner.trajopt.via import budget, locate, on_knot, search
+
+N, KNOT = 20, 7  # 20 intervals, the kink at knot 7 (s = 0.35)
+
+
+def _kinked(a0: float, c0: float, b: float, *, a1: float = 3.0, c1: float = 0.7):
+    """V(s) = a0/2 (s0 − c0)² + b |s0 − 7/20| + a1/2 (s1 − c1)², its gradient one-sided as locate puts s0."""
+
+    def value(s):
+        side = 1.0 if locate(float(s[0]), N)[0] >= KNOT else -1.0
+        V = 0.5 * a0 * (s[0] - c0) ** 2 + b * abs(s[0] - KNOT / N) + 0.5 * a1 * (s[1] - c1) ** 2
+        return V, np.array([a0 * (s[0] - c0) + b * side, a1 * (s[1] - c1)])
+
+    return value
+
+
+@settings(max_examples=30, deadline=None)
+@given(c0=st.floats(0.2, 0.5), a0=st.floats(1.0, 30.0), b=st.floats(0.0, 2.0), start=st.floats(0.05, 0.6))
+def test_the_search_ends_at_the_minimizer_of_a_kinked_cost(c0, a0, b, start):
+    """The minimizer: the knot when |a0 (7/20 − c0)| ≤ b (a kink minimum), else c0 ∓ b / a0."""
+    knot = KNOT / N
+    if abs(a0 * (knot - c0)) <= b:
+        truth = knot
+    else:
+        truth = c0 - b / a0 if c0 > knot else c0 + b / a0
+    s, solves = search(
+        _kinked(a0, c0, b),
+        np.array([start, 0.8]),
+        np.ones(2, bool),
+        xtol=1e-10,
+        kinks=np.array([True, False]),
+        intervals=N,
+    )
+    assert solves <= budget(2, 1e-10)
+    assert s[1] == pytest.approx(0.7, abs=1e-7)
+    if truth == knot and abs(abs(a0 * (knot - c0)) - b) > 1e-6:  # a strict kink minimum: held on the knot
+        assert s[0] == on_knot(KNOT, N)
+    else:
+        assert s[0] == pytest.approx(truth, abs=1e-6)
+
+
+def test_a_kink_minimum_without_its_mask_exhausts_the_budget_naming_the_times():
+    """The smooth steps cross the kink and back: NotConverged after exactly budget(2, 1e-10) = 70 solves."""
+    value, count = _kinked(10.0, 0.37, 1.0), [0]
+
+    def counted(s):
+        count[0] += 1
+        return value(s)
+
+    with pytest.raises(NotConverged, match=r"via\[0\].* did not converge in 70 solves") as info:
+        search(counted, np.array([0.2, 0.5]), np.ones(2, bool), xtol=1e-10)
+    assert info.value.status == "via_search"
+    assert count[0] == budget(2, 1e-10) == 70
+
+
+def test_the_budget_is_a_bisection_of_each_free_time_to_its_resolution():
+    for r, xtol in [(1, 1e-8), (5, 1e-8), (5, 1e-10), (3, 1e-9)]:
+        halvings = int(np.ceil(-np.log2(xtol)))
+        assert 2.0**-halvings <= xtol < 2.0 ** -(halvings - 1)
+        assert budget(r, xtol) == r * (halvings + 1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(intervals=st.integers(2, 400), data=st.data())
+def test_a_knot_lies_on_the_side_asked_for(intervals, data):
+    j = data.draw(st.integers(1, intervals - 1))
+    right, left = on_knot(j, intervals), on_knot(j, intervals, side=-1)
+    assert locate(right, intervals) == (j, pytest.approx(0.0, abs=1e-15))
+    k, tau = locate(left, intervals)
+    assert k == j - 1 and tau == pytest.approx(1.0 / intervals, abs=1e-15)
+    assert abs(right - j / intervals) <= 1e-15 and abs(left - j / intervals) <= 1e-15
+
+
+def _cost_at(arm, q0, kwargs, times) -> float:
+    via = [Via.joint(v.value, t=float(t), stop=v.stop) for v, t in zip(kwargs["via"], times, strict=True)]
+    return min_jerk(arm, q0, **dict(kwargs, via=via)).info["cost"]
+
+
+@pytest.mark.parametrize(("name", "seed"), [("iiwa14", 0), ("panda", 1), ("armar7", 2)])
+def test_stops_at_free_times_end_at_a_local_minimum_of_the_cost(name, seed):
+    """Through 5 configurations, 1–3 of them stops (joint QP): main's search took 200 solves there."""
+    arm, q0, kwargs, edges = joint_case(name, seed, 0.05, stop=True, times="free")
+    traj = min_jerk(arm, q0, **kwargs)
+    verified(arm, traj, kwargs)
+    cost, T, intervals = traj.info["cost"], kwargs["duration"], kwargs["knots"] - 1
+    times = np.array([rec["t"] for rec in traj.info["via"]])
+    on_knots = [i for i in edges if abs(times[i] / T * intervals - round(times[i] / T * intervals)) <= 1e-9]
+    assert on_knots  # a kink minimum, where the smooth steps had cycled
+    assert _cost_at(arm, q0, kwargs, times) == pytest.approx(cost, rel=1e-9)
+    for i in range(times.size):
+        for step in (-1e-3, -1e-5, 1e-5, 1e-3):
+            moved = times.copy()
+            moved[i] += step * T
+            assert _cost_at(arm, q0, kwargs, moved) >= cost * (1.0 - 1e-9), (i, step)
