@@ -700,8 +700,9 @@ def _solve_through(
 
 
 #: The QP's free-time search budget [solves] through configurations at a joint limit
-#: (:func:`_pinned`), before :func:`_on_knots` puts them on knots; 200 otherwise. The searches
-#: of the via tests that converge take 5–20 solves.
+#: (:func:`_pinned`), before :func:`_on_knots` puts them on knots; otherwise the structural
+#: :func:`planner.trajopt.via.budget` (175 for 5 free times at the QP's 1e-10). The searches of
+#: the via tests that converge take 5–30 solves.
 _PINNED_EVALUATIONS = 60
 
 
@@ -1225,7 +1226,7 @@ def _joint_guess(pb: _Problem, q_end, configurations):
     the free times :func:`_move_times` gives (its search started where v_max cannot hold),
     then once at the times of the least cost that search solved (a guess needs no optimal
     times: through configurations next to a joint limit the search's cost is stiff in the
-    times and took its 200 solves without converging, the Panda's stretched elbow near its
+    times and took its budget of solves without converging, the Panda's stretched elbow near its
     limit among them). None without configurations or when all fail (IPOPT then starts from
     the quintic to q_end and the spread times).
     """
@@ -1518,6 +1519,15 @@ def min_jerk(
         optimized by a nested search over solves at fixed times, each giving the cost's
         exact gradient in the times from the via rows' multipliers (and, for the joint cost
         where no inequality binds, its Hessian: Newton's step, :func:`planner.trajopt.via.search`).
+        A stop's cost has a kink at every knot (its jerk is constant per interval): a stop's
+        free time may end on a knot, held there by the search and proved a minimum along it by
+        the one-sided derivatives. The search takes at most ``via.budget(r, xtol)`` =
+        r (⌈log₂(1 / xtol)⌉ + 1) solves for r free times to the resolution xtol (1e-8 with
+        IPOPT, 1e-10 with the QP, 1e-9 for the reduced problem: 140, 175 and 155 solves for
+        5 free times), else raises NotConverged (status "via_search") naming the via points
+        whose times still moved; the times returned are stationary (the last step of every
+        free time below xtol, the one-sided derivatives of a held one of opposite signs),
+        never the best of an unfinished search (except the ``on_knot`` times below).
         Configurations go into the joint QP; hand points make the default solver IPOPT. With
         the joint cost, IPOPT solves the small problem on the via configurations
         (:mod:`planner.trajopt.reduced`; Newton's method from the last solve within a time
