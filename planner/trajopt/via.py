@@ -506,9 +506,10 @@ def search(
     Raises
     ------
     NotConverged
-        The start cannot be solved, or more than ``max_evaluations`` solves (default
-        :func:`budget` of the free times and ``xtol``), naming the via points whose times
-        still moved (status "via_search").
+        The start cannot be solved; no trial of a line search solves down to a step of
+        ``xtol``; or more than ``max_evaluations`` solves (default :func:`budget` of the free
+        times and ``xtol``). Status "via_search", naming the via points whose times still
+        moved.
     """
     free = np.asarray(free, dtype=bool)
     kinks = free & (np.zeros_like(free) if kinks is None else np.asarray(kinks, dtype=bool))
@@ -625,10 +626,10 @@ def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused, move
             )
             if b - a != 1 or not (ra < 0.0 < rb) or (v, b) in refused:
                 continue
-            held = s.copy()
-            held[v] = on_knot(b, intervals)
-            if np.min(np.diff(np.r_[0.0, held, 1.0])) > MIN_GAP:
-                raise _Kink(held, s, int(v), b)
+            at_knot = s.copy()
+            at_knot[v] = on_knot(b, intervals)
+            if np.min(np.diff(np.r_[0.0, at_knot, 1.0])) > MIN_GAP:
+                raise _Kink(at_knot, s, int(v), b)
 
     z = gaps.start()
     V, g, s, J, C, rate = value(z, np.array(s0, dtype=float))
@@ -651,9 +652,9 @@ def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused, move
         alpha = min(1.0, step / move) if (H is None or rescale) and not newton else 1.0
         if newton:
             alpha = min(1.0, NEWTON_STEP / move)
-        solved = False  # whether any trial of this line search solved
+        any_solved = False  # whether any trial of this line search solved
         while True:
-            if alpha * move <= xtol and solved:
+            if alpha * move <= xtol and any_solved:
                 return s
             if alpha * move <= xtol:
                 raise NotConverged(
@@ -671,7 +672,7 @@ def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused, move
             except SolverError:
                 trial = None
             if trial is not None:
-                solved = True
+                any_solved = True
                 kink(s, rate, trial[2], trial[5])
             if trial is not None and trial[0] <= V + 1e-4 * alpha * (g @ d):
                 break
