@@ -64,24 +64,24 @@ def test_the_search_ends_at_the_minimizer_of_a_kinked_cost(c0, a0, b, start):
 
 
 def test_a_kink_minimum_without_its_mask_exhausts_the_budget_naming_the_times():
-    """The smooth steps cross the kink and back: NotConverged after exactly budget(2, 1e-10) = 70 solves."""
+    """The smooth steps cross the kink and back: NotConverged after exactly budget(2, 1e-10) = 74 solves."""
     value, count = _kinked(10.0, 0.37, 1.0), [0]
 
     def counted(s):
         count[0] += 1
         return value(s)
 
-    with pytest.raises(NotConverged, match=r"via\[0\].* did not converge in 70 solves") as info:
+    with pytest.raises(NotConverged, match=r"via\[0\], via\[1\] did not converge in 74 solves") as info:
         search(counted, np.array([0.2, 0.5]), np.ones(2, bool), xtol=1e-10)
     assert info.value.status == "via_search"
-    assert count[0] == budget(2, 1e-10) == 70
+    assert count[0] == budget(2, 1e-10) == 74
 
 
 def test_the_budget_is_a_bisection_of_each_free_time_to_its_resolution():
     for r, xtol in [(1, 1e-8), (5, 1e-8), (5, 1e-10), (3, 1e-9)]:
         halvings = int(np.ceil(-np.log2(xtol)))
         assert 2.0**-halvings <= xtol < 2.0 ** -(halvings - 1)
-        assert budget(r, xtol) == r * (halvings + 1)
+        assert budget(r, xtol) == r * (halvings + 3)
 
 
 @settings(max_examples=60, deadline=None)

@@ -701,7 +701,7 @@ def _solve_through(
 
 #: The QP's free-time search budget [solves] through configurations at a joint limit
 #: (:func:`_pinned`), before :func:`_on_knots` puts them on knots; otherwise the structural
-#: :func:`planner.trajopt.via.budget` (175 for 5 free times at the QP's 1e-10). The searches of
+#: :func:`planner.trajopt.via.budget` (185 for 5 free times at the QP's 1e-10). The searches of
 #: the via tests that converge take 5–30 solves.
 _PINNED_EVALUATIONS = 60
 
@@ -1521,13 +1521,14 @@ def min_jerk(
         where no inequality binds, its Hessian: Newton's step, :func:`planner.trajopt.via.search`).
         A stop's cost has a kink at every knot (its jerk is constant per interval): a stop's
         free time may end on a knot, held there by the search and proved a minimum along it by
-        the one-sided derivatives. The search takes at most ``via.budget(r, xtol)`` =
-        r (⌈log₂(1 / xtol)⌉ + 1) solves for r free times to the resolution xtol (1e-8 with
-        IPOPT, 1e-10 with the QP, 1e-9 for the reduced problem: 140, 175 and 155 solves for
-        5 free times), else raises NotConverged (status "via_search") naming the via points
-        whose times still moved; the times returned are stationary (the last step of every
-        free time below xtol, the one-sided derivatives of a held one of opposite signs),
-        never the best of an unfinished search (except the ``on_knot`` times below).
+        the one-sided derivatives (and no lower on a neighbouring knot). The search takes at
+        most ``via.budget(r, xtol)`` = r (⌈log₂(1 / xtol)⌉ + 3) solves for r free times to the
+        resolution xtol (1e-8 with IPOPT, 1e-10 with the QP, 1e-9 for the reduced problem:
+        150, 185 and 165 solves for 5 free times), else raises NotConverged (status
+        "via_search") naming the via points whose times it searched; the times returned are
+        stationary (the last step of every free time below xtol, the one-sided derivatives of
+        a held one of opposite signs), never the best of an unfinished search (except the
+        ``on_knot`` times below).
         Configurations go into the joint QP; hand points make the default solver IPOPT. With
         the joint cost, IPOPT solves the small problem on the via configurations
         (:mod:`planner.trajopt.reduced`; Newton's method from the last solve within a time

@@ -45,9 +45,9 @@ kink there, its one-sided derivatives those of the two intervals (measured: −1
 +7.4e7 at a knot where the joint QP's search through three stops of the iiwa 14 at its
 reach ended); the minimum over a stop's time is often at such a kink. The search holds such
 a time on the knot and proves the kink minimum by the one-sided derivatives. Its solves are
-bounded by :func:`budget`, r (⌈log₂(1 / xtol)⌉ + 1) for r free times to the resolution
-xtol; beyond it the search raises NotConverged naming the via points whose times still
-moved. What it returns is stationary (every free time's last step below xtol, or a held
+bounded by :func:`budget`, r (⌈log₂(1 / xtol)⌉ + 3) for r free times to the resolution
+xtol; beyond it the search raises NotConverged naming the via points whose times it
+searched. What it returns is stationary (every free time's last step below xtol, or a held
 time's one-sided derivatives of opposite signs), never the best of an unfinished search.
 The search (:func:`search`) runs on unconstrained variables that
 keep the order of the list and a gap of :data:`MIN_GAP` (softmax weights of the gaps
@@ -419,15 +419,15 @@ class _Gaps:
 def budget(free: int, xtol: float) -> int:
     """Return the most solves [count] a search over ``free`` free times to resolution ``xtol`` takes.
 
-    r (⌈log₂(1 / xtol)⌉ + 1) for r = ``free``: bisecting one time alone on the sign of its
+    r (⌈log₂(1 / xtol)⌉ + 3) for r = ``free``: bisecting one time alone on the sign of its
     exact derivative halves its bracket (0, 1) per solve, ⌈log₂(1 / xtol)⌉ solves to xtol
-    (normalized), and the r times one after another r of those; + 1 per time for the one-sided
-    derivative of a time held on a knot (:func:`search`). Newton's and BFGS's steps converge
-    faster than bisection (quadratically, superlinearly) where V is smooth: a search that has
-    not converged within this is not converging, and is stopped. r = 5 at xtol = 1e-8 (IPOPT's
-    searches): 140 solves; at 1e-10 (the QP's): 175.
+    (normalized), and the r times one after another r of those; + 3 per time for a time held
+    on a knot (:func:`search`): its left-hand derivative and V on the two neighbouring knots.
+    Newton's and BFGS's steps converge faster than bisection (quadratically, superlinearly)
+    where V is smooth: a search that has not converged within this is not converging, and is
+    stopped. r = 5 at xtol = 1e-8 (IPOPT's searches): 150 solves; at 1e-10 (the QP's): 185.
     """
-    return free * (int(np.ceil(np.log2(1.0 / xtol))) + 1)
+    return free * (int(np.ceil(np.log2(1.0 / xtol))) + 3)
 
 
 class _Kink(Exception):
@@ -499,7 +499,12 @@ def search(
     ∂⁻V/∂s_v ≤ 0 ≤ ∂⁺V/∂s_v, else it is released (not to be held on that knot again) and
     the search goes on. What is returned is thus stationary in every direction: the step
     test for the others, the one-sided signs for the held ones. Each knot of a time is held
-    at most once, so the holds end.
+    at most once, so the holds end. A proved hold then tries the two neighbouring knots of
+    each held time (one solve each): on one of less V the search goes on from there (through
+    a configuration at a joint limit V has a valley at every knot, and the first one met
+    need not be the least: the Panda, via_edge.joint_case("panda", 66, 1e-9, stop=True,
+    times="free"), cost 51170 → 40499, main's fallback of :func:`~planner.trajopt.min_jerk`
+    44683). V falls at every such move, so none repeats.
 
     Returns (s, distinct solves).
 
@@ -508,22 +513,20 @@ def search(
     NotConverged
         The start cannot be solved; no trial of a line search solves down to a step of
         ``xtol``; or more than ``max_evaluations`` solves (default :func:`budget` of the free
-        times and ``xtol``). Status "via_search", naming the via points whose times still
-        moved.
+        times and ``xtol``). Status "via_search", naming the via points whose times were
+        searched (the free ones not held on a knot).
     """
     free = np.asarray(free, dtype=bool)
     kinks = free & (np.zeros_like(free) if kinks is None else np.asarray(kinks, dtype=bool))
     limit = budget(int(free.sum()), xtol) if max_evaluations is None else max_evaluations
     memo: dict[bytes, tuple] = {}
-    moves: list[np.ndarray] = []  # per accepted step, the times it moved by more than xtol
+    searched = free.copy()  # the times the running descent moves (the free ones not held)
 
     def solve(s):
         key = np.asarray(s, dtype=float).tobytes()
         if key not in memo:
             if len(memo) >= limit:
-                # the times still moving: in any of the last r accepted steps (r free times)
-                recent = np.any(moves[-int(free.sum()) :], axis=0) if moves else free
-                names = ", ".join(f"via[{i}]" for i in np.flatnonzero(recent if recent.any() else free))
+                names = ", ".join(f"via[{i}]" for i in np.flatnonzero(searched))
                 raise NotConverged(
                     f"the free times of {names} did not converge in {limit} solves (the budget of "
                     f"{int(free.sum())} free times to {xtol:g}, planner.trajopt.via.budget)",
@@ -565,7 +568,8 @@ def search(
     refused: set = set()
     while True:
         try:
-            s = _descend(solve, s, free & ~held, step, xtol, model, kinks & ~held, intervals, refused, moves)
+            searched[:] = free & ~held
+            s = _descend(solve, s, searched, step, xtol, model, kinks & ~held, intervals, refused)
         except _Kink as kink:
             refused.add((kink.via, kink.knot))
             s = kink.found  # the search goes on from where it found the kink (its solves are kept) ...
@@ -582,17 +586,39 @@ def search(
         if solved(left):
             right_rate, left_rate = np.asarray(solve(s)[1]), np.asarray(solve(left)[1])
             released &= ~((left_rate <= 0.0) & (right_rate >= 0.0))
-        if not released.any():
+        if released.any():
+            held &= ~released
+            continue
+        lower = _lower_knot(solve, solved, s, held, intervals)
+        if lower is None:
             return s, len(memo)
-        held &= ~released
+        s = lower  # a held time on a neighbouring knot of less V: the others searched again from there
 
 
-def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused, moves) -> np.ndarray:
+def _lower_knot(solve, solved, s: np.ndarray, held: np.ndarray, intervals: int) -> np.ndarray | None:
+    """Return s with one held time moved to a neighbouring knot where V is lower, or None.
+
+    Knots j ± 1 of each held time in turn (one solve each, the other times as they are; a
+    neighbour closer than MIN_GAP to another time or an end skipped): the first of less V.
+    """
+    V = float(solve(s)[0])
+    for v in np.flatnonzero(held):
+        j = locate(float(s[v]), intervals)[0]
+        for k in (j - 1, j + 1):
+            trial = s.copy()
+            trial[v] = on_knot(k, intervals)
+            if not 0 < k < intervals or np.min(np.diff(np.r_[0.0, trial, 1.0])) <= MIN_GAP:
+                continue
+            if solved(trial) and float(solve(trial)[0]) < V:
+                return trial
+    return None
+
+
+def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused) -> np.ndarray:
     """Run :func:`search`'s Newton/BFGS iteration over the times ``free`` from ``s0``; return s.
 
     Raises :class:`_Kink` when a solve brackets a kink minimum of a time of ``kinks`` at a knot
-    not in ``refused`` ((via, knot) pairs); appends to ``moves`` the mask (m,) of the times
-    each accepted step moved by more than ``xtol``.
+    not in ``refused`` ((via, knot) pairs).
     """
     gaps = _Gaps(s0, free)
 
@@ -698,8 +724,7 @@ def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused, move
             rho = 1.0 / curvature
             E = np.eye(z.size) - rho * np.outer(dz, dg)
             H = E @ H @ E.T + rho * np.outer(dz, dz)
-        moves.append(np.abs(s_new - s) > xtol)
-        done = not moves[-1].any()
+        done = float(np.max(np.abs(s_new - s))) <= xtol
         z, V, g, s, J, C, rate = z + dz, V_new, g_new, s_new, J_new, C_new, rate_new
         if done:
             return s
