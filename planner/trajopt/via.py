@@ -566,11 +566,16 @@ def search(
         for v in np.flatnonzero(held):
             s[v] = on_knot(int(np.round(s[v] * intervals)), intervals)
     refused: set = set()
+    first = True  # the first descent starts where main's did (s0 through the gap variables)
     while True:
         try:
             searched[:] = free & ~held
-            s = _descend(solve, s, searched, step, xtol, model, kinks & ~held, intervals, refused)
+            s = _descend(
+                solve, s, searched, step, xtol, model, kinks & ~held, intervals, refused, again=not first
+            )
+            first = False
         except _Kink as kink:
+            first = False
             refused.add((kink.via, kink.knot))
             s = kink.found  # the search goes on from where it found the kink (its solves are kept) ...
             if solved(kink.s):  # ... or from the knot
@@ -614,11 +619,13 @@ def _lower_knot(solve, solved, s: np.ndarray, held: np.ndarray, intervals: int) 
     return None
 
 
-def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused) -> np.ndarray:
+def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused, *, again: bool) -> np.ndarray:
     """Run :func:`search`'s Newton/BFGS iteration over the times ``free`` from ``s0``; return s.
 
     Raises :class:`_Kink` when a solve brackets a kink minimum of a time of ``kinks`` at a knot
-    not in ``refused`` ((via, knot) pairs).
+    not in ``refused`` ((via, knot) pairs). ``again``: a descent after another, which starts
+    at s0 itself (solved already), not at its image through the gap variables (a rounding
+    away, a new solve).
     """
     gaps = _Gaps(s0, free)
 
@@ -658,7 +665,7 @@ def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused) -> n
                 raise _Kink(at_knot, s, int(v), b)
 
     z = gaps.start()
-    V, g, s, J, C, rate = value(z, np.array(s0, dtype=float))
+    V, g, s, J, C, rate = value(z, np.array(s0, dtype=float) if again else None)
     H = None  # inverse Hessian approximation in z
     rescale = False  # H is the model's inverse, to be scaled to V at the first update
     if model is not None:
