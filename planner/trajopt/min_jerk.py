@@ -656,10 +656,22 @@ def _solve_through(
     xtol = 1e-8 if pb.solver == "ipopt" else 1e-10
     best = {} if best is None else best
     # through free configurations at a limit, a search that fails takes a shorter budget
-    budget = _PINNED_EVALUATIONS if _pinned(pb, free).any() else 200
+    budget = _PINNED_EVALUATIONS if _pinned(pb, free).any() else None
+    # a stop's V has a kink at every knot (planner.trajopt.via.search)
+    kinks, N = np.array([v.stop for v in pb.via]), pb.layout.intervals
     try:
         s, solves = (
-            search(evaluate, s0, free, xtol=xtol, model=model, best=best, max_evaluations=budget)
+            search(
+                evaluate,
+                s0,
+                free,
+                xtol=xtol,
+                model=model,
+                best=best,
+                max_evaluations=budget,
+                kinks=kinks,
+                intervals=N,
+            )
             if free.any()
             else (s0, 1)
         )
@@ -669,7 +681,11 @@ def _solve_through(
             raise
         s1, on_knots = snapped
         rest = free & ~on_knots
-        s, solves = search(evaluate, s1, rest, xtol=xtol, model=model) if rest.any() else (s1, 1)
+        s, solves = (
+            search(evaluate, s1, rest, xtol=xtol, model=model, kinks=kinks, intervals=N)
+            if rest.any()
+            else (s1, 1)
+        )
         solves = len(seen)  # the distinct solves of both searches
         info["via_on_knots"] = np.flatnonzero(on_knots).tolist()
     x, mult, record, f = solve_at(s)
@@ -684,8 +700,9 @@ def _solve_through(
 
 
 #: The QP's free-time search budget [solves] through configurations at a joint limit
-#: (:func:`_pinned`), before :func:`_on_knots` puts them on knots; 200 otherwise. The searches
-#: of the via tests that converge take 5–20 solves.
+#: (:func:`_pinned`), before :func:`_on_knots` puts them on knots; otherwise the structural
+#: :func:`planner.trajopt.via.budget` (185 for 5 free times at the QP's 1e-10). The searches of
+#: the via tests that converge take 5–30 solves.
 _PINNED_EVALUATIONS = 60
 
 
@@ -900,7 +917,12 @@ def _solve_reduced(pb: _Problem, kind: str, end, start, s0, free, info: dict):
         return seen[key]
 
     # the times to 1e-9 (normalized): the cost is stationary there, its error O(1e-18)
-    s, solves = search(lambda s: reduced_at(s)[1:4], s0, free, xtol=1e-9) if free.any() else (s0, 1)
+    kinks, N = np.array(stops), layout.intervals
+    s, solves = (
+        search(lambda s: reduced_at(s)[1:4], s0, free, xtol=1e-9, kinks=kinks, intervals=N)
+        if free.any()
+        else (s0, 1)
+    )
     Z, f_reduced, _, curvature, _ = reduced_at(s)
     if not all(arm.within_limits(z, tol=0.0) for z in Z.T):
         raise _NotReduced
@@ -1204,7 +1226,7 @@ def _joint_guess(pb: _Problem, q_end, configurations):
     the free times :func:`_move_times` gives (its search started where v_max cannot hold),
     then once at the times of the least cost that search solved (a guess needs no optimal
     times: through configurations next to a joint limit the search's cost is stiff in the
-    times and took its 200 solves without converging, the Panda's stretched elbow near its
+    times and took its budget of solves without converging, the Panda's stretched elbow near its
     limit among them). None without configurations or when all fail (IPOPT then starts from
     the quintic to q_end and the spread times).
     """
@@ -1497,6 +1519,16 @@ def min_jerk(
         optimized by a nested search over solves at fixed times, each giving the cost's
         exact gradient in the times from the via rows' multipliers (and, for the joint cost
         where no inequality binds, its Hessian: Newton's step, :func:`planner.trajopt.via.search`).
+        A stop's cost has a kink at every knot (its jerk is constant per interval): a stop's
+        free time may end on a knot, held there by the search and proved a minimum along it by
+        the one-sided derivatives (and no lower on a neighbouring knot). The search takes at
+        most ``via.budget(r, xtol)`` = r (⌈log₂(1 / xtol)⌉ + 3) solves for r free times to the
+        resolution xtol (1e-8 with IPOPT, 1e-10 with the QP, 1e-9 for the reduced problem:
+        150, 185 and 165 solves for 5 free times), else raises NotConverged (status
+        "via_search") naming the via points whose times it searched; the times returned are
+        stationary (the last step of every free time below xtol, the one-sided derivatives of
+        a held one of opposite signs), never the best of an unfinished search (except the
+        ``on_knot`` times below).
         Configurations go into the joint QP; hand points make the default solver IPOPT. With
         the joint cost, IPOPT solves the small problem on the via configurations
         (:mod:`planner.trajopt.reduced`; Newton's method from the last solve within a time

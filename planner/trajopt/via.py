@@ -39,7 +39,17 @@ motion with the via times s fixed is differentiable in s (envelope theorem, L = 
 
 with λ⁰, λ¹, λ² the multipliers of the via's rows on q(s_v), q'(s_v), q''(s_v) (the
 derivative of each row in s is the next derivative of the cubic), so every solve gives V
-and its exact gradient. The search (:func:`search`) runs on unconstrained variables that
+and its exact gradient. Except at the knots for a stop: its row on q''(s_v) has the
+derivative q'''(s_v) = u_k, the jerk of the interval, which jumps at every knot, so V has a
+kink there, its one-sided derivatives those of the two intervals (measured: −1.3e7 and
++7.4e7 at a knot where the joint QP's search through three stops of the iiwa 14 at its
+reach ended); the minimum over a stop's time is often at such a kink. The search holds such
+a time on the knot and proves the kink minimum by the one-sided derivatives. Its solves are
+bounded by :func:`budget`, r (⌈log₂(1 / xtol)⌉ + 3) for r free times to the resolution
+xtol; beyond it the search raises NotConverged naming the via points whose times it
+searched. What it returns is stationary (every free time's last step below xtol, or a held
+time's one-sided derivatives of opposite signs), never the best of an unfinished search.
+The search (:func:`search`) runs on unconstrained variables that
 keep the order of the list and a gap of :data:`MIN_GAP` (softmax weights of the gaps
 between given times): Newton's method where the solve also gives the Hessian of V in the
 times (the joint cost: :meth:`planner.trajopt.reduced.ReducedCost.hessian` through fixed
@@ -81,6 +91,7 @@ __all__ = [
     "VIA_SLACK",
     "Via",
     "aimed",
+    "budget",
     "checked_vias",
     "locate",
     "search",
@@ -405,6 +416,45 @@ class _Gaps:
         return s, J
 
 
+def budget(free: int, xtol: float) -> int:
+    """Return the most solves [count] a search over ``free`` free times to resolution ``xtol`` takes.
+
+    r (⌈log₂(1 / xtol)⌉ + 3) for r = ``free``: bisecting one time alone on the sign of its
+    exact derivative halves its bracket (0, 1) per solve, ⌈log₂(1 / xtol)⌉ solves to xtol
+    (normalized), and the r times one after another r of those; + 3 per time for a time held
+    on a knot (:func:`search`): its left-hand derivative and V on the two neighbouring knots.
+    Newton's and BFGS's steps converge faster than bisection (quadratically, superlinearly)
+    where V is smooth: a search that has not converged within this is not converging, and is
+    stopped. r = 5 at xtol = 1e-8 (IPOPT's searches): 150 solves; at 1e-10 (the QP's): 185.
+    """
+    return free * (int(np.ceil(np.log2(1.0 / xtol))) + 3)
+
+
+class _Kink(Exception):
+    """A kink minimum of V bracketed along one time: hold it on the knot (:func:`search`)."""
+
+    def __init__(self, s: np.ndarray, found: np.ndarray, via: int, knot: int):
+        super().__init__(via, knot)
+        self.s, self.found, self.via, self.knot = s, found, via, knot
+
+
+def on_knot(j: int, intervals: int, *, side: int = 1) -> float:
+    """Return the normalized time of knot ``j`` on interval j (``side`` 1) or j − 1 (−1), by :func:`locate`.
+
+    j / N itself when its rounding lands on that side, else the next float toward it: the
+    right-hand value (interval j, τ = 0) or the left-hand one (interval j − 1, τ = h_s) of the
+    cubic's third derivative there.
+    """
+    s = j / intervals
+    if side > 0:
+        while locate(s, intervals)[0] < j:
+            s = float(np.nextafter(s, 2.0))
+    else:
+        while locate(s, intervals)[0] >= j:
+            s = float(np.nextafter(s, -1.0))
+    return s
+
+
 def search(
     evaluate: Callable[[np.ndarray], tuple],
     s0: np.ndarray,
@@ -412,9 +462,11 @@ def search(
     *,
     step: float = 0.05,
     xtol: float = 1e-10,
-    max_evaluations: int = 200,
+    max_evaluations: int | None = None,
     model=None,
     best: dict | None = None,
+    kinks: np.ndarray | None = None,
+    intervals: int | None = None,
 ) -> tuple[np.ndarray, int]:
     """Minimize V(s) over the free via times: Newton or BFGS on the gap variables of :class:`_Gaps`.
 
@@ -433,32 +485,158 @@ def search(
     search gets the joint cost's at its optimum) whose inverse, mapped to z and scaled to V
     at the first update (Shanno), starts BFGS instead of the identity. ``best``: a dict that
     keeps {"V", "s"} of the least V solved so far (what a failed search found: a guess).
-    Returns (s, evaluations).
+
+    ``kinks`` (m,): the times whose V has a kink at every knot of the ``intervals`` uniform
+    intervals (a stop: its acceleration row's derivative in s is the cubic's jerk, constant
+    per interval, so ∂V/∂s_v jumps there; the module docstring). A smooth step cannot
+    converge to a minimum at such a kink: it steps across it and back (the iiwa 14 through
+    three stops at its reach, tests/via_edge.py ``edge_case("iiwa14", 0, "reach", times="free",
+    stop=True)``, the joint QP's search: 200 solves, its gradient 4e7–1.3e8 on alternate
+    sides of three knots to the end). So when a solve on one side of knot j finds V falling
+    toward it (∂V/∂s_v < 0 on interval j − 1 and > 0 on interval j), that time is held on the
+    knot and the others searched again; at the end each held time's one-sided derivatives
+    (one more solve, every held time on its left side) must show the kink minimum,
+    ∂⁻V/∂s_v ≤ 0 ≤ ∂⁺V/∂s_v, else it is released (not to be held on that knot again) and
+    the search goes on. What is returned is thus stationary in every direction: the step
+    test for the others, the one-sided signs for the held ones. Each knot of a time is held
+    at most once, so the holds end. A proved hold then tries the two neighbouring knots of
+    each held time (one solve each): on one of less V the search goes on from there (through
+    a configuration at a joint limit V has a valley at every knot, and the first one met
+    need not be the least: the Panda, via_edge.joint_case("panda", 66, 1e-9, stop=True,
+    times="free"), cost 51170 → 40499, main's fallback of :func:`~planner.trajopt.min_jerk`
+    44683). V falls at every such move, so none repeats.
+
+    Returns (s, distinct solves).
 
     Raises
     ------
     NotConverged
-        The start cannot be solved, no step decreases V along a descent direction while
-        it is not stationary, or more than ``max_evaluations`` solves.
+        The start cannot be solved; no trial of a line search solves down to a step of
+        ``xtol``; or more than ``max_evaluations`` solves (default :func:`budget` of the free
+        times and ``xtol``). Status "via_search", naming the via points whose times were
+        searched (the free ones not held on a knot).
+    """
+    free = np.asarray(free, dtype=bool)
+    kinks = free & (np.zeros_like(free) if kinks is None else np.asarray(kinks, dtype=bool))
+    limit = budget(int(free.sum()), xtol) if max_evaluations is None else max_evaluations
+    memo: dict[bytes, tuple] = {}
+    searched = free.copy()  # the times the running descent moves (the free ones not held)
+
+    def solve(s):
+        key = np.asarray(s, dtype=float).tobytes()
+        if key not in memo:
+            if len(memo) >= limit:
+                names = ", ".join(f"via[{i}]" for i in np.flatnonzero(searched))
+                raise NotConverged(
+                    f"the free times of {names} did not converge in {limit} solves (the budget of "
+                    f"{int(free.sum())} free times to {xtol:g}, planner.trajopt.via.budget)",
+                    status="via_search",
+                    solver="bfgs",
+                )
+            try:
+                out = evaluate(s)
+            except SolverError as exc:  # a failed solve counts, and is not tried again
+                memo[key] = exc
+                raise
+            memo[key] = out
+            if best is not None and float(out[0]) < best.get("V", np.inf):
+                best.update(V=float(out[0]), s=np.array(s))
+        out = memo[key]
+        if isinstance(out, SolverError):
+            raise out
+        return out
+
+    def solved(s) -> bool:
+        """Whether the motion at s solves (a solver's error: no, the budget's: raised)."""
+        try:
+            solve(s)
+        except NotConverged as exc:
+            if exc.status == "via_search":
+                raise
+            return False
+        except SolverError:
+            return False
+        return True
+
+    s = np.array(s0, dtype=float)
+    # a time with a kink that starts on a knot (a search's answer, its guess here) starts held there
+    held = np.zeros_like(free)
+    if intervals is not None:
+        held = kinks & (np.abs(s * intervals - np.round(s * intervals)) <= 1e-9)
+        for v in np.flatnonzero(held):
+            s[v] = on_knot(int(np.round(s[v] * intervals)), intervals)
+    refused: set = set()
+    first = True  # the first descent starts where main's did (s0 through the gap variables)
+    while True:
+        try:
+            searched[:] = free & ~held
+            s = _descend(
+                solve, s, searched, step, xtol, model, kinks & ~held, intervals, refused, again=not first
+            )
+            first = False
+        except _Kink as kink:
+            first = False
+            refused.add((kink.via, kink.knot))
+            s = kink.found  # the search goes on from where it found the kink (its solves are kept) ...
+            if solved(kink.s):  # ... or from the knot
+                s, held[kink.via] = kink.s, True
+            continue
+        if not held.any():
+            return s, len(memo)
+        assert intervals is not None  # a time is held on a knot only with them
+        left = s.copy()
+        for v in np.flatnonzero(held):
+            left[v] = on_knot(locate(float(s[v]), intervals)[0], intervals, side=-1)
+        released = held.copy()
+        if solved(left):
+            right_rate, left_rate = np.asarray(solve(s)[1]), np.asarray(solve(left)[1])
+            released &= ~((left_rate <= 0.0) & (right_rate >= 0.0))
+        if released.any():
+            held &= ~released
+            continue
+        lower = _lower_knot(solve, solved, s, held, intervals)
+        if lower is None:
+            return s, len(memo)
+        s = lower  # a held time on a neighbouring knot of less V: the others searched again from there
+
+
+def _lower_knot(solve, solved, s: np.ndarray, held: np.ndarray, intervals: int) -> np.ndarray | None:
+    """Return s with one held time moved to a neighbouring knot where V is lower, or None.
+
+    Knots j ± 1 of each held time in turn (one solve each, the other times as they are; a
+    neighbour closer than MIN_GAP to another time or an end skipped): the first of less V.
+    """
+    V = float(solve(s)[0])
+    for v in np.flatnonzero(held):
+        j = locate(float(s[v]), intervals)[0]
+        for k in (j - 1, j + 1):
+            trial = s.copy()
+            trial[v] = on_knot(k, intervals)
+            if not 0 < k < intervals or np.min(np.diff(np.r_[0.0, trial, 1.0])) <= MIN_GAP:
+                continue
+            if solved(trial) and float(solve(trial)[0]) < V:
+                return trial
+    return None
+
+
+def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused, *, again: bool) -> np.ndarray:
+    """Run :func:`search`'s Newton/BFGS iteration over the times ``free`` from ``s0``; return s.
+
+    Raises :class:`_Kink` when a solve brackets a kink minimum of a time of ``kinks`` at a knot
+    not in ``refused`` ((via, knot) pairs). ``again``: a descent after another, which starts
+    at s0 itself (solved already), not at its image through the gap variables (a rounding
+    away, a new solve).
     """
     gaps = _Gaps(s0, free)
-    count = [0]
 
-    def value(z):
+    def value(z, exact=None):
         s, J = gaps.times(z)
-        count[0] += 1
-        if count[0] > max_evaluations:
-            raise NotConverged(
-                f"the free via times did not converge in {max_evaluations} solves",
-                status="via_search",
-                solver="bfgs",
-            )
-        out = evaluate(s)
-        if best is not None and float(out[0]) < best.get("V", np.inf):
-            best.update(V=float(out[0]), s=np.array(s))
-        g = J.T @ np.asarray(out[1], dtype=float)
+        s = s if exact is None else exact  # the start as given (its solve kept), not its rounding
+        out = solve(s)
+        rate = np.asarray(out[1], dtype=float)
+        g = J.T @ rate
         curvature = None if len(out) < 3 or out[2] is None else J.T @ np.asarray(out[2], dtype=float) @ J
-        return float(out[0]), g, s, J, curvature
+        return float(out[0]), g, s, J, curvature, rate
 
     def newton_direction(g, curvature):
         """−C⁻¹ g for a positive definite curvature C (Cholesky), else None."""
@@ -470,8 +648,24 @@ def search(
             return None
         return -np.linalg.solve(L.T, np.linalg.solve(L, g))
 
+    def kink(s, rate, s_new, rate_new) -> None:
+        """Raise _Kink when s and s_new lie on the two sides of a knot where V falls toward it."""
+        for v in np.flatnonzero(kinks):
+            (a, ra), (b, rb) = sorted(
+                [
+                    (locate(float(s[v]), intervals)[0], rate[v]),
+                    (locate(float(s_new[v]), intervals)[0], rate_new[v]),
+                ]
+            )
+            if b - a != 1 or not (ra < 0.0 < rb) or (v, b) in refused:
+                continue
+            at_knot = s.copy()
+            at_knot[v] = on_knot(b, intervals)
+            if np.min(np.diff(np.r_[0.0, at_knot, 1.0])) > MIN_GAP:
+                raise _Kink(at_knot, s, int(v), b)
+
     z = gaps.start()
-    V, g, s, J, C = value(z)
+    V, g, s, J, C, rate = value(z, np.array(s0, dtype=float) if again else None)
     H = None  # inverse Hessian approximation in z
     rescale = False  # H is the model's inverse, to be scaled to V at the first update
     if model is not None:
@@ -487,13 +681,21 @@ def search(
                 H, d, rescale = None, -g, False
         move = float(np.max(np.abs(J @ d))) if d.size else 0.0
         if move <= xtol:
-            return s, count[0]
+            return s
         alpha = min(1.0, step / move) if (H is None or rescale) and not newton else 1.0
         if newton:
             alpha = min(1.0, NEWTON_STEP / move)
+        any_solved = False  # whether any trial of this line search solved
         while True:
+            if alpha * move <= xtol and any_solved:
+                return s
             if alpha * move <= xtol:
-                return s, count[0]
+                raise NotConverged(
+                    f"no motion solves along the step of the free times of {_named(J @ d, xtol)} "
+                    f"down to {xtol:g} (normalized)",
+                    status="via_search",
+                    solver="bfgs",
+                )
             try:
                 trial = value(z + alpha * d)
             except NotConverged as exc:
@@ -502,6 +704,9 @@ def search(
                 trial = None
             except SolverError:
                 trial = None
+            if trial is not None:
+                any_solved = True
+                kink(s, rate, trial[2], trial[5])
             if trial is not None and trial[0] <= V + 1e-4 * alpha * (g @ d):
                 break
             # near the optimum V changes less than its own error (the solves meet their rows
@@ -515,7 +720,7 @@ def search(
             ):
                 break
             alpha *= 0.5
-        V_new, g_new, s_new, J_new, C_new = trial
+        V_new, g_new, s_new, J_new, C_new, rate_new = trial
         dz, dg = alpha * d, g_new - g
         curvature = float(dz @ dg)
         if curvature > 1e-12 * float(np.linalg.norm(dz) * np.linalg.norm(dg)):
@@ -527,6 +732,11 @@ def search(
             E = np.eye(z.size) - rho * np.outer(dz, dg)
             H = E @ H @ E.T + rho * np.outer(dz, dz)
         done = float(np.max(np.abs(s_new - s))) <= xtol
-        z, V, g, s, J, C = z + dz, V_new, g_new, s_new, J_new, C_new
+        z, V, g, s, J, C, rate = z + dz, V_new, g_new, s_new, J_new, C_new, rate_new
         if done:
-            return s, count[0]
+            return s
+
+
+def _named(move: np.ndarray, xtol: float) -> str:
+    """Return "via[i], via[j]" for the times whose ``move`` (m,) exceeds ``xtol``."""
+    return ", ".join(f"via[{i}]" for i in np.flatnonzero(np.abs(move) > xtol))
