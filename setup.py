@@ -4,7 +4,8 @@ The searches of the closed-form IKs (``planner/ik/armar/theta1_search.c``,
 ``planner/ik/panda/q7_search.c``, ``planner/ik/srs/srs_search.c``), the bounded
 Levenberg–Marquardt of the numeric IK (``planner/ik/numeric_lm.c``) and the proxy distances of
 the collision model (``planner/collision/distance.c``) and the collision rows of the controller
-(``planner/control/damper_kernel.c``) are built into the package as plain
+(``planner/control/damper_kernel.c``) and the banded solves of the hand-cost Newton run
+(``planner/trajopt/band_solve.c``) are built into the package as plain
 shared libraries (``_<name>*.so`` beside the source, loaded
 with ctypes by :func:`planner._native.load_library`), so a wheel carries them and a
 machine without a C compiler at run time still runs the compiled paths. Each library also gets
@@ -29,12 +30,16 @@ KERNELS = {
     "planner/ik/numeric_lm.c": "-O2",
     "planner/collision/distance.c": "-O3",
     "planner/control/damper_kernel.c": "-O2",
+    "planner/trajopt/band_solve.c": "-O3 -ffp-contract=off",
 }
 
 
 # Kernels built a second time, under another name, for x86-64 CPUs with AVX2: the loader takes
 # that build where the CPU runs it (planner/collision/distance.py, builds); flags as its loader's.
-AVX2_BUILDS = {"planner/collision/distance.c": ("distance_avx2", "-O3 -mavx2 -ffp-contract=off")}
+AVX2_BUILDS = {
+    "planner/collision/distance.c": ("distance_avx2", "-O3 -mavx2 -ffp-contract=off"),
+    "planner/trajopt/band_solve.c": ("band_solve_avx2", "-O3 -mavx2 -ffp-contract=off"),
+}
 
 
 def kernel(source: str, flags: str, name: str | None = None) -> Extension:

@@ -9,8 +9,9 @@ run row by row over every column at once (the updates of a row are one vector of
     L y = b:   y_i = b_i / L_ii,  then b_{i+d} −= L_{i+d,i} y_i   (d = 1 … kd, i = 0 … N − 1)
     Lᵀ x = y:  x_i = y_i / L_ii,  then y_{i−d} −= L_{i,i−d} x_i   (d = 1 … kd, i = N − 1 … 0)
 
-in C (``band_solve.c``, built at first use into the cache like the project's other kernels,
-:func:`planner._native.compile_library`; no fused multiply-add). :func:`band_solve_numpy` does
+in C (``band_solve.c``, built with the package by setup.py, else at first use into the cache
+like the project's other kernels, :func:`planner._native.compile_library`; no fused
+multiply-add). :func:`band_solve_numpy` does
 the same operations in the same order in NumPy (the same values to the bit, ~40 times slower):
 the kernel's reference. Where the kernel is not available (no compiler, ``PLANNER_COMPILE=0``,
 no source), :func:`band_solve` calls ``pbtrs`` itself. The two passes are ``pbtrs``'s
@@ -26,7 +27,7 @@ import os
 import numpy as np
 from scipy.linalg import get_lapack_funcs
 
-from planner._native import AVX2_FLAGS, compile_enabled, compile_library, cpu_runs_avx2
+from planner._native import AVX2_FLAGS, compile_enabled, compile_library, cpu_runs_avx2, packaged_library
 from planner.errors import InvalidInput
 
 __all__ = ["band_solve", "band_solve_numpy", "compiled"]
@@ -40,8 +41,12 @@ _LIBRARY: list = []  # [] before the first attempt, then [CDLL or None]
 
 def _library():
     if not _LIBRARY:
-        flags = f"{_FLAGS} {AVX2_FLAGS}" if cpu_runs_avx2() else _FLAGS
-        path = compile_library(_SOURCE, "band_solve", flags=flags)
+        # the package's build (setup.py: generic, and for AVX2 CPUs a second one; the same
+        # operations without fused multiply-adds, so the same answers), else one compiled now
+        avx2 = cpu_runs_avx2()
+        flags = f"{_FLAGS} {AVX2_FLAGS}" if avx2 else _FLAGS
+        path = packaged_library(_SOURCE, "band_solve_avx2" if avx2 else "band_solve")
+        path = path or compile_library(_SOURCE, "band_solve", flags=flags)
         lib = None
         if path is not None:
             try:
