@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from interleave import Other, machine, start
 
 DATA = Path(__file__).resolve().parent.parent / "tests" / "data" / "mbm" / "panda"
 FR3_V = np.array([2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0])
@@ -89,29 +90,18 @@ def worker() -> None:
 
 def against(other: str, repeats: int) -> str:
     """Interleave this tree's export with ``other``'s on the same motions; return the report (markdown)."""
-    import subprocess
-
     folder = tempfile.mkdtemp(prefix="export-bench-")
     files, info = {}, {}
     for name, traj in motions().items():
         files[name] = os.path.join(folder, f"{name}.npz")
         traj.save(files[name])
         info[name] = (traj.duration, len(traj))
-    proc = subprocess.Popen(
-        [sys.executable, __file__, "--worker"],
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        text=True,
-        env=dict(os.environ, PYTHONPATH=other),
-    )
+    other_tree = Other(__file__, other)
 
     def theirs(path: str) -> dict:
-        assert proc.stdin is not None and proc.stdout is not None
-        proc.stdin.write(json.dumps({"path": path}) + "\n")
-        proc.stdin.flush()
-        return json.loads(proc.stdout.readline())
+        return other_tree({"path": path})
 
-    load_before, started = os.getloadavg(), time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    load_before, started = start()
     theirs(files["min_jerk"])
     one_call(files["min_jerk"])  # imports and first-use builds out of the timings
     lines = [
@@ -135,14 +125,8 @@ def against(other: str, repeats: int) -> str:
             f" {np.median(co):.3f} ({co.max():.3f}) → {np.median(c):.3f} ({c.max():.3f}) |"
             f" {np.median(c) / np.median(co):.3f} |"
         )
-    proc.stdin.close()  # type: ignore[union-attr]
-    proc.wait()
-    load_after = os.getloadavg()
-    lines += [
-        "",
-        f"Machine: {os.cpu_count()} cores, shared with other jobs; run started {started}; load average"
-        f" {load_before[0]:.2f} before, {load_after[0]:.2f} after.",
-    ]
+    other_tree.close()
+    lines += ["", machine(load_before, started)]
     return "\n".join(lines) + "\n"
 
 

@@ -34,10 +34,10 @@ time.perf_counter), medians; the machine's load average before and after.
 from __future__ import annotations
 
 import argparse
-import os
 import time
 
 import numpy as np
+from interleave import Other, machine, start
 
 from planner.timing import retime
 from planner.trajectory import Trajectory
@@ -162,26 +162,8 @@ def worker() -> None:
 
 def against(other: str, paths: int, waypoint_counts: list[int], seed: int, jerk: float) -> str:
     """Interleave this tree's retime with ``other``'s on the same paths; return the report (markdown)."""
-    import json
-    import subprocess
-    import sys
-
-    env = dict(os.environ, PYTHONPATH=other)
-    proc = subprocess.Popen(
-        [sys.executable, __file__, "--worker"],
-        stdin=subprocess.PIPE,
-        stdout=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
-
-    def theirs(request: dict) -> dict:
-        assert proc.stdin is not None and proc.stdout is not None
-        proc.stdin.write(json.dumps(request) + "\n")
-        proc.stdin.flush()
-        return json.loads(proc.stdout.readline())
-
-    load_before, started = os.getloadavg(), time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    theirs = Other(__file__, other)
+    load_before, started = start()
     warm = dict(paths=1, waypoints=10, seed=0, index=0, jerk=jerk)
     theirs(warm)
     one_call(walks(1, 10, 0)[0], jerk)  # imports and first-use builds out of the timings
@@ -225,14 +207,8 @@ def against(other: str, paths: int, waypoint_counts: list[int], seed: int, jerk:
             f" {med(dt_):.4f} ({dt_.min():.4f}, {dt_.max():.4f}) |"
             f" {med(rj_o):.4f} ({rj_o.max():.4f}) → {med(rj):.4f} ({rj.max():.4f}) |"
         )
-    proc.stdin.close()  # type: ignore[union-attr]
-    proc.wait()
-    load_after = os.getloadavg()
-    lines += [
-        "",
-        f"Machine: {os.cpu_count()} cores, shared with other jobs; run started {started}; load average"
-        f" {load_before[0]:.2f} before, {load_after[0]:.2f} after.",
-    ]
+    theirs.close()
+    lines += ["", machine(load_before, started)]
     return "\n".join(lines) + "\n"
 
 
@@ -254,11 +230,10 @@ def main() -> None:
         return
     import ruckig
 
-    load_before, started = os.getloadavg(), time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    load_before, started = start()
     W = np.cumsum(np.random.default_rng(0).normal(scale=0.3, size=(10, 7)), axis=0)
     retime(W, v_max=FR3_V, a_max=FR3_A, j_max=FR3_J)  # imports and first-use builds out of the timings
     results = {k: run(args.paths, k, args.seed + k) for k in args.waypoints}
-    load_after = os.getloadavg()
 
     med = np.median
     lines = [
@@ -301,8 +276,7 @@ def main() -> None:
         " measured: its free version sends that problem to its maker's cloud service (ruckig's"
         " documentation), and it is not run here, offline.",
         "",
-        f"Machine: {os.cpu_count()} cores, shared with other jobs; run started {started}; load average"
-        f" {load_before[0]:.2f} before, {load_after[0]:.2f} after.",
+        machine(load_before, started),
     ]
     text = "\n".join(lines) + "\n"
     print(text)
