@@ -83,13 +83,15 @@ def _resting(tmp_path: Path, **fields) -> Path:
     return path
 
 
-def _can_to_table(problem, traj, q_pick: np.ndarray, t: np.ndarray) -> np.ndarray:
+def _can_to_table(
+    problem, traj, q_pick: np.ndarray, t: np.ndarray, *, can="Can1", table="table_top"
+) -> np.ndarray:
     """Coal's distance [m] of the carried can to the table top at times t, the can moved by FK."""
     import coal
 
     scene = problem.scene
-    (can,) = scene["Can1"].shapes
-    (top,) = scene["table_top"].shapes
+    (can,) = scene[can].shapes
+    (top,) = scene[table].shapes
     grip = np.linalg.inv(problem.arm.fk(q_pick)) @ can.pose  # the can in the hand frame
     out = []
     for q in traj.at(t)[0]:
@@ -186,3 +188,64 @@ def test_supports_refuses_bad_arguments(args, phrase):
     shapes, scene, *gap = args
     with pytest.raises(InvalidInput, match=phrase):
         supports(shapes, scene, **({"gap": gap[0]} if gap else {}))
+
+
+XARM_PICK = """\
+name = "xarm_pick"
+[robot]
+kind = "urdf"
+package = "example-robot-data"
+file = "xarm_description/urdf/xarm7.urdf"
+srdf = "xarm_description/srdf/xarm7.srdf"
+tip = "link_eef"
+[start]
+q = [0.0, 0.3, 0.0, 1.0, 0.0, 0.7, 0.0]
+[pick_place]
+durations = [3.0, 3.0, 2.0]
+approach = 0.10
+retreat = 0.10
+object = "can"
+[pick_place.pick]
+position = [0.40, -0.25, 0.20]
+rpy_deg = [180.0, 0.0, 0.0]
+[pick_place.place]
+position = [0.40, 0.25, 0.20]
+rpy_deg = [180.0, 0.0, 0.0]
+[scene]
+[[scene.box]]
+name = "table"
+size = [0.6, 1.2, 0.04]
+position = [0.55, 0.0, 0.02]
+[[scene.cylinder]]
+name = "can"
+radius = 0.03
+length = 0.12
+position = [0.40, -0.25, 0.10]
+[[scene.box]]
+name = "wall"
+size = [0.15, 0.02, 0.15]
+position = [0.55, 0.0, 0.115]
+"""
+
+
+@pytest.mark.slow
+def test_an_xarm_lifts_a_can_off_a_table_and_sets_it_down(tmp_path, capsys):
+    """example-robot-data's xArm 7 (no closed form: numeric IK), the can standing on the table."""
+    path = tmp_path / "xarm_pick.toml"
+    path.write_text(XARM_PICK)
+    try:
+        problem = pl.problems.load(str(path))
+    except MissingDataPackage:
+        pytest.skip("example-robot-data is not installed (the robots extra)")
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 0, capsys.readouterr().err
+    traj = pl.Trajectory.load(out / problem.name / "planned.npz")
+    assert traj.info["unchecked_contacts"] == {"lift": ["table"], "set_down": ["table"]}
+    legs, task = traj.result.legs, problem.task
+    times = [v.t for v in task.via]
+    pick, place = times.index(task.grasp.t_pick), times.index(task.grasp.t_place)
+    q_pick = traj.at(np.array([legs[pick]["end_time"]]))[0][0]
+    for i in range(pick + 1, place + 1):
+        t = np.linspace(legs[i]["start_time"], legs[i]["end_time"], 1500)
+        d = _can_to_table(problem, traj, q_pick, t, can="can", table="table")
+        assert d.min() >= -1e-6 if i in (pick + 1, place) else d.min() > 0.0, (i, d.min())
