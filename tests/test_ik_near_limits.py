@@ -321,6 +321,53 @@ NEAR_FIXED = {
 }  # fmt: skip
 
 
+ELBOW_ON_LIMIT = at_limits()
+
+
+@pytest.fixture(scope="module")
+def rounded_iiwa(tmp_path_factory):
+    """rounded_iiwa(digits) → (arm, NearIK) of pybullet's iiwa 14 written with that many decimals."""
+    from test_ik_srs_rounded import iiwa_urdf
+
+    folder, made = tmp_path_factory.mktemp("rounded_iiwa"), {}
+
+    def make(digits):
+        if digits not in made:
+            path = folder / f"iiwa_{digits}.urdf"
+            path.write_text(iiwa_urdf(digits))
+            arm = pl.robots.from_urdf(str(path), tip="tool0")
+            made[digits] = (arm, analytic(arm))
+        return made[digits]
+
+    return make
+
+
+@settings(FAST, max_examples=24)
+@given(case=ELBOW_ON_LIMIT, which=st.sampled_from(["rtb", 6, 8]), side=st.sampled_from([-1, 1]))
+def test_near_intervals_hold_the_arm_angle_with_the_elbow_on_its_limit(
+    near_case, rounded_iiwa, case, which, side
+):
+    """θ4 on a limit (and one or two more joints next to theirs): q's arm angle in intervals(T).
+
+    The ideal arm's counterpart of q needs θ4 beyond its limit, so its intervals were empty for
+    30 / 37 of 100 such poses on pybullet's iiwa with 6 / 8 decimals, and left out q's arm angle
+    for 37 / 46 (NearIK now takes the widened ideal arm's, padded by the fold step). The arm angle
+    of q is the ideal arm's (:meth:`SrsIK.arm_angle`), within ~‖J⁺‖η of the real one's: the slack
+    is the fold step, 100 δ.
+    """
+    arm, ik = near_case if which == "rtb" else rounded_iiwa(which)
+    u, edge, gap, _noise = case
+    edge = edge.copy()
+    edge[3], gap = side, gap.copy()
+    gap[3] = 0.0
+    q = configuration(arm, u, edge, gap)
+    T = arm.fk(q)
+    psi, branch = ik.ideal.arm_angle(q)
+    slack = ik._fold_step()
+    assert in_intervals(psi, ik.intervals(T), slack=1e-12), (which, q.tolist())
+    assert in_intervals(psi, ik.branch_intervals(T)[branch], slack=slack), (which, q.tolist())
+
+
 @settings(FAST, max_examples=5)
 @given(case=NEAR_FAMILY)
 def test_near_at_several_limits(near_case, case):

@@ -40,9 +40,9 @@ farther from every structure get the numeric IK (:func:`planner.ik.solve_numeric
 
 Intervals are the ideal arm's (:class:`ApproximateIntervals`, ``approximate`` True): the
 real arm's feasible set differs from them by about the solutions' motion ‖J⁺‖ η, near the
-interval ends; where the parameter is a joint angle (θ1, q7) they are those of the ideal arm
-with its ranges widened by min(32 δ, 0.05) (a real solution with joints on their limits can
-have its ideal counterpart only beyond them), each widened by max(1e-9, 100 δ) at both ends,
+interval ends; they are those of the ideal arm with its ranges widened by min(32 δ, 0.05) (a
+real solution with joints on their limits can have its ideal counterpart only beyond them),
+each widened by max(1e-9, 100 δ) at both ends (within the joint's limits, or [−π, π] for the arm angle),
 so that a narrow interval (the Panda with q4 next to a limit of 0) still holds the real arm's
 parameters (:meth:`NearIK.intervals`). A pose at the
 stretched elbow can lie just beyond the ideal arm's reach and within the real one's
@@ -966,10 +966,14 @@ class NearIK:
         min(32 δ, 0.05) longer at both ends: its feasible set contains the ideal arm's): a real
         solution with joints on their limits can have its ideal counterpart only beyond them
         (6 decimals, every joint on its lower limit, q4 = −1e-6: the ideal arm's interval there
-        lies 5.7e-6 … 1.4e-5 below q7's lower limit, with q4 beyond its limit 0).
+        lies 5.7e-6 … 1.4e-5 below q7's lower limit, with q4 beyond its limit 0). The same holds
+        for the SRS arm angle (its intervals widened by ε within [−π, π]): on pybullet's iiwa 14
+        written with 6 / 8 decimals, with the elbow and two more joints on their limits, the ideal
+        arm's intervals were empty for 30 / 37 of 100 poses and left out the pose's own arm angle
+        for 37 / 46 (the elbow's counterpart lies beyond its limit); the widened arm's, none.
         """
         T = _pose(T)
-        wide = None if self._hold is None else self._widened()
+        wide = self._widened()
         ivs = (self.ideal if wide is None else wide).intervals(T, branch=branch)
         pulled = None if ivs else self._within_reach(T, most=self._reach_slack)
         if pulled is not None:
@@ -977,31 +981,35 @@ class NearIK:
         return ApproximateIntervals(self._padded(ivs))
 
     def _padded(self, ivs) -> list[tuple[float, float]]:
-        """Return the intervals [(lo, hi)] widened by the fold step within the parameter joint's limits.
+        """Return the intervals [(lo, hi)] widened by the fold step within the parameter's range.
 
-        Overlapping ones merged, those beyond the limits by more than the step dropped; unchanged
-        for the SRS arm angle (not a joint; :meth:`intervals`).
+        The range: the parameter joint's limits, or [−π, π] for the SRS arm angle. Overlapping
+        ones merged, those beyond the range by more than the step dropped.
         """
-        if self._hold is None or not ivs:
+        if not ivs:
             return list(ivs)
-        eps, bottom, top = self._fold_step(), self.lower[self._hold], self.upper[self._hold]
+        eps = self._fold_step()
+        bottom, top = (
+            (-math.pi, math.pi) if self._hold is None else (self.lower[self._hold], self.upper[self._hold])
+        )
         padded = ((float(max(lo - eps, bottom)), float(min(hi + eps, top))) for lo, hi in ivs)
         return merge_intervals(iv for iv in padded if iv[0] <= iv[1])
 
     def branch_intervals(self, T) -> list[ApproximateIntervals]:
-        """Per branch, the ideal arm's intervals, marked approximate (SRS arms only).
+        """Per branch, the widened ideal arm's intervals, padded, marked approximate (SRS arms only).
 
-        Beyond the ideal arm's reach, those of T moved just within it (as :meth:`intervals`).
+        As :meth:`intervals`; beyond the ideal arm's reach, those of T moved just within it.
         """
         per = getattr(self.ideal, "branch_intervals", None)
         if per is None:
             raise AttributeError(f"{type(self.ideal).__name__} has no branch_intervals")
         T = _pose(T)
-        out = per(T)
+        wide = self._widened()
+        out = per(T) if wide is None else wide.branch_intervals(T)
         pulled = None if any(out) else self._within_reach(T, most=self._reach_slack)
         if pulled is not None:
             out = per(pulled)
-        return [ApproximateIntervals(ivs) for ivs in out]
+        return [ApproximateIntervals(self._padded(ivs)) for ivs in out]
 
     def solve_all(self, T, *, per_interval: int = 9) -> np.ndarray:
         """Solutions spread over the ideal arm's intervals, each polished and checked: (m, 7).
