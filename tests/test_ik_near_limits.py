@@ -21,6 +21,7 @@ import pytest
 from conftest import dense_min, derandomized, rtb_urdf
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_ik_srs_exact import rounded_ik  # noqa: F401 (the fixture: pybullet's iiwa 14, rounded)
 
 import planner as pl
 from planner.ik import analytic
@@ -324,28 +325,14 @@ NEAR_FIXED = {
 ELBOW_ON_LIMIT = at_limits()
 
 
-@pytest.fixture(scope="module")
-def rounded_iiwa(tmp_path_factory):
-    """rounded_iiwa(digits) → (arm, NearIK) of pybullet's iiwa 14 written with that many decimals."""
-    from test_ik_srs_rounded import iiwa_urdf
-
-    folder, made = tmp_path_factory.mktemp("rounded_iiwa"), {}
-
-    def make(digits):
-        if digits not in made:
-            path = folder / f"iiwa_{digits}.urdf"
-            path.write_text(iiwa_urdf(digits))
-            arm = pl.robots.from_urdf(str(path), tip="tool0")
-            made[digits] = (arm, analytic(arm))
-        return made[digits]
-
-    return make
-
-
 @settings(FAST, max_examples=24)
 @given(case=ELBOW_ON_LIMIT, which=st.sampled_from(["rtb", 6, 8]), side=st.sampled_from([-1, 1]))
 def test_near_intervals_hold_the_arm_angle_with_the_elbow_on_its_limit(
-    near_case, rounded_iiwa, case, which, side
+    near_case,
+    rounded_ik,  # noqa: F811 (the fixture)
+    case,
+    which,
+    side,
 ):
     """θ4 on a limit (and one or two more joints next to theirs): q's arm angle in intervals(T).
 
@@ -355,7 +342,7 @@ def test_near_intervals_hold_the_arm_angle_with_the_elbow_on_its_limit(
     of q is the ideal arm's (:meth:`SrsIK.arm_angle`), within ~‖J⁺‖η of the real one's: the slack
     is the fold step, 100 δ.
     """
-    arm, ik = near_case if which == "rtb" else rounded_iiwa(which)
+    arm, ik = near_case if which == "rtb" else rounded_ik(which)
     u, edge, gap, _noise = case
     edge = edge.copy()
     edge[3], gap = side, gap.copy()
