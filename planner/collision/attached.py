@@ -35,7 +35,7 @@ from planner.collision.proxy import fit_proxy
 from planner.collision.shapes import Shape
 from planner.errors import InvalidInput
 
-__all__ = ["ATTACHED_BUDGET", "SUPPORT_GAP", "attach", "shapes_distance", "supports"]
+__all__ = ["ATTACHED_BUDGET", "SUPPORT_GAP", "attach", "moved_distances", "shapes_distance", "supports"]
 
 #: Most fitted proxy spheres of a held object. Few, so that the fit takes about a second (a
 #: budget of 12–24 took 6–9 s for a can, for a 2 mm tighter proxy): the proxy only guides the
@@ -115,25 +115,38 @@ def attach(arm, shapes, *, name: str = "grasped", pose=None, allowed=(), budget:
     return arm.with_geometry(held)
 
 
-def shapes_distance(a, b) -> float:
-    """Return the least coal distance [m] between shapes ``a`` and ``b`` (each posed in one frame).
+def moved_distances(shapes, poses: np.ndarray, others) -> np.ndarray:
+    """Return (N,): the least coal distance [m] of ``shapes`` moved by each pose to the shapes ``others``.
 
-    Negative in penetration (minus the depth, for convex pairs); inf when either is empty. Within
-    coal's GJK tolerance (1e-6 m) of the exact distance: a positive gap below it is returned as 0.
+    ``shapes`` are posed in a moving frame, placed at ``poses`` (N, 4, 4) in the frame of
+    ``others``; each coal geometry is built once. Negative in penetration (minus the depth, for
+    convex pairs); inf when either side is empty. Within coal's GJK tolerance (1e-6 m) of the
+    exact distance: a positive gap below it is returned as 0.
     """
     import coal
 
     from planner.collision.exact import coal_geometry
 
-    def placed(shape: Shape):
-        return coal_geometry(shape), coal.Transform3s(shape.pose[:3, :3], shape.pose[:3, 3])
+    def transform(M: np.ndarray):
+        return coal.Transform3s(M[:3, :3], M[:3, 3])
 
+    ours = [(coal_geometry(s), s.pose) for s in shapes]
+    theirs = [(coal_geometry(s), transform(s.pose)) for s in others]
     request, result = coal.DistanceRequest(), coal.DistanceResult()
-    best = math.inf
-    for (ga, ta), (gb, tb) in itertools.product([placed(s) for s in a], [placed(s) for s in b]):
-        result.clear()
-        best = min(best, coal.distance(ga, ta, gb, tb, request, result))
-    return best
+    out = np.full(len(poses), math.inf)
+    for k, P in enumerate(poses):
+        for (ga, pose), (gb, tb) in itertools.product(ours, theirs):
+            result.clear()
+            out[k] = min(out[k], coal.distance(ga, transform(P @ pose), gb, tb, request, result))
+    return out
+
+
+def shapes_distance(a, b) -> float:
+    """Return the least coal distance [m] between shapes ``a`` and ``b`` (each posed in one frame).
+
+    :func:`moved_distances` with ``a`` not moved.
+    """
+    return float(moved_distances(a, np.eye(4)[None], b)[0])
 
 
 def supports(shapes, scene, *, exclude: str = "", gap: float = SUPPORT_GAP) -> tuple[str, ...]:

@@ -555,8 +555,8 @@ def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | 
     if task.target.shape == (3,) or any(v.kind == "position" for v in task.via):
         return None  # plan's goal IK needs poses
     via = [Via.hand(v.value, stop=True) if v.hand_kind else Via.joint(v.value, stop=True) for v in task.via]
-    scenes, unchecked = (
-        ([scene] * (len(via) + 1), {}) if task.grasp is None else _grasp_scenes(arm, scene, task)
+    scenes, unchecked, hint = (
+        ([scene] * (len(via) + 1), {}, "") if task.grasp is None else _grasp_scenes(arm, scene, task)
     )
     try:
         traj = plan(
@@ -570,7 +570,7 @@ def plan_task(problem: Problem, task: Task, motion: Trajectory) -> Trajectory | 
             dt=problem.dt,
         )
     except PlannerError as exc:
-        raise _named(problem, task, scenes, exc) from None
+        raise _named(problem, task, scenes, exc, hint) from None
     if unchecked:
         _check_contacts(problem, task, traj, unchecked)
     info = dict(traj.info)
@@ -599,7 +599,7 @@ def _check_contacts(problem: Problem, task: Task, traj: Trajectory, unchecked: d
     (the other pairs of the leg are certified). Raises NotConverged naming the leg, the support,
     the deepest sample's depth and its time.
     """
-    from planner.collision.attached import shapes_distance
+    from planner.collision.attached import moved_distances, shapes_distance
 
     grasp = task.grasp
     scene = problem.scene
@@ -614,8 +614,7 @@ def _check_contacts(problem: Problem, task: Task, traj: Trajectory, unchecked: d
             support = scene[name].shapes
             d0 = shapes_distance([s.placed(contact) for s in grasp.shapes], support)
             t = np.linspace(legs[leg]["start_time"], legs[leg]["end_time"], CONTACT_SAMPLES + 1)
-            hands = [arm.fk(q) for q in traj.at(t)[0]]
-            d = np.array([shapes_distance([s.placed(T) for s in grasp.shapes], support) for T in hands])
+            d = moved_distances(grasp.shapes, arm.fk_batch(traj.at(t)[0]), support)
             k = int(np.argmin(d))
             if d[k] < min(d0, 0.0) - CONTACT_SLACK:
                 raise NotConverged(
@@ -646,7 +645,7 @@ def _point_names(task: Task) -> list[tuple[str, str]]:
     ]
 
 
-def _named(problem: Problem, task: Task, scenes: list, exc: PlannerError) -> PlannerError:
+def _named(problem: Problem, task: Task, scenes: list, exc: PlannerError, hint: str = "") -> PlannerError:
     """Return ``exc`` of :func:`planner.plan` with the file, the row and, where it is one, the point named.
 
     When ``plan`` found a pose unreachable, the first hand pose whose inverse-kinematics
@@ -668,43 +667,10 @@ def _named(problem: Problem, task: Task, scenes: list, exc: PlannerError) -> Pla
         try:
             goal_configurations(model, problem.q0, target)
         except Unreachable as why:
-            hint = _contact_hint(task, scenes)
             return Unreachable(f"{problem.path}: key '{key}': the planned row ([scene]): {what}: {why}{hint}")
     named = copy.copy(exc)  # its class and attributes (status, solver), the message prefixed
-    named.args = (f"{problem.path}: the planned row ([scene]): {exc}{_contact_hint(task, scenes)}",)
+    named.args = (f"{problem.path}: the planned row ([scene]): {exc}{hint}",)
     return named
-
-
-def _contact_hint(task: Task, scenes: list) -> str:
-    """Return a hint for a planned-row failure of a pick-and-place whose object rests on a support, or "".
-
-    Where the grasp or the release has no leg of its own along the approach axis (retreat or
-    approach 0) and the object rests on a support there (:func:`_support_pairs`), the pair
-    object–support stays checked on the leg from or to that contact, which can then seldom be
-    certified (the clearance there is ≤ :data:`~planner.collision.attached.SUPPORT_GAP`, often
-    0): the hint names the field that gives the contact its own leg.
-    """
-    grasp = task.grasp
-    if grasp is None:
-        return ""
-    from planner.collision.attached import supports
-
-    _pick, _place, approach, lift = _pick_legs(task)
-    free = scenes[-1]  # after the release: the object at the place, the rest of the scene
-    free = free.without(grasp.name) if grasp.name in free else free
-    hints = []
-    for leg, hand, what, key in (
-        (lift, grasp.pick, "grasp", "retreat"),
-        (approach, grasp.place, "release", "approach"),
-    ):
-        resting = [] if leg else supports([s.placed(hand) for s in grasp.shapes], free, exclude=grasp.name)
-        if resting:
-            hints.append(
-                f"{grasp.name} rests on {', '.join(resting)} at the {what}: give pick_place.{key} > 0"
-            )
-    if not hints:
-        return ""
-    return f" ({'; '.join(hints)}: the leg along the approach axis on which that contact is not checked)"
 
 
 def _pick_legs(task: Task) -> tuple[int, int, bool, bool]:
@@ -722,34 +688,44 @@ def _pick_legs(task: Task) -> tuple[int, int, bool, bool]:
     return pick, place, approach, lift
 
 
-def _support_pairs(task: Task, free) -> tuple[set[tuple[str, str]], set[tuple[str, str]]]:
-    """Return the pairs (object, support) left unchecked on the lift leg and on the setting-down leg.
+def _contacts(task: Task, free) -> tuple[dict[str, list[str]], str]:
+    """Return the supports left unchecked, {"lift": names, "set_down": names}, and a hint, or "".
 
     The supports (:func:`planner.collision.attached.supports`) are the objects of ``free``
-    (the scene without the grasped object) the object rests on at the grasp, and at the
-    release, each pair unchecked only on the leg that leaves or reaches that contact along the
-    approach axis: the grasp → lift leg (retreat > 0), the pre-place → release leg
-    (approach > 0). Without that leg (offset 0) the pairs stay checked, and a plan from or to
-    the contact fails with the contact named (:func:`_named`).
+    (the scene without the grasped object) the object rests on at the grasp and at the
+    release. Each pair object–support is left unchecked only on the leg that leaves or reaches
+    that contact along the approach axis: the grasp → lift leg (retreat > 0), the pre-place →
+    release leg (approach > 0); keys with none left out. Without that leg (offset 0) the pairs
+    stay checked, and a plan from or to the contact can seldom be certified (its clearance is
+    ≤ :data:`~planner.collision.attached.SUPPORT_GAP`, often 0): the hint, appended to a
+    planned-row failure's message (:func:`_named`), names the field that gives it its leg.
     """
     from planner.collision.attached import supports
 
     grasp = task.grasp
     assert grasp is not None  # a pick-and-place has one
     _pick, _place, approach, lift = _pick_legs(task)
-    out = []
-    for leg, hand in ((lift, grasp.pick), (approach, grasp.place)):
-        resting = supports([s.placed(hand) for s in grasp.shapes], free, exclude=grasp.name) if leg else ()
-        out.append({(grasp.name, name) for name in resting})
-    return out[0], out[1]
+    unchecked, hints = {}, []
+    for leg, hand, key, what, field in (
+        (lift, grasp.pick, "lift", "grasp", "retreat"),
+        (approach, grasp.place, "set_down", "release", "approach"),
+    ):
+        resting = supports([s.placed(hand) for s in grasp.shapes], free, exclude=grasp.name)
+        if resting and leg:
+            unchecked[key] = sorted(resting)
+        elif resting:
+            hints.append(
+                f"{grasp.name} rests on {', '.join(resting)} at the {what}: give pick_place.{field} > 0"
+            )
+    hint = f" ({'; '.join(hints)}: the leg along the approach axis on which that contact is not checked)"
+    return unchecked, hint if hints else ""
 
 
-def _grasp_scenes(arm, scene, task: Task) -> tuple[list, dict]:
+def _grasp_scenes(arm, scene, task: Task) -> tuple[list, dict[str, list[str]], str]:
     """Return each leg's scene or CollisionModel of a pick-and-place (:func:`plan_task`), and its contacts.
 
-    The contacts: {"lift": [support names], "set_down": [...]}, the pairs object–support left
-    unchecked on the lift leg and on the setting-down leg (:func:`_support_pairs`; keys with
-    none left out).
+    The contacts: the supports left unchecked on the lift and on the setting-down leg, and the
+    hint for a failure where an offset of 0 leaves a contact without its leg (:func:`_contacts`).
     """
     from planner.collision import CollisionModel, Scene
     from planner.collision.attached import attach
@@ -767,11 +743,13 @@ def _grasp_scenes(arm, scene, task: Task) -> tuple[list, dict]:
     out_of = Scene(after.objects, allowed=after.allowed | touching)
     carrying = attach(arm, grasp.shapes, name=grasp.name)
     held = CollisionModel(carrying, free)
-    lifted, lowered = _support_pairs(task, free)
+    unchecked, hint = _contacts(task, free)
     # the lift off the supports and the setting down on them: those pairs unchecked there only
-    lifting = CollisionModel(carrying, Scene(free.objects, allowed=free.allowed | lifted)) if lifted else held
-    lowering = (
-        CollisionModel(carrying, Scene(free.objects, allowed=free.allowed | lowered)) if lowered else held
+    lifting, lowering = (
+        CollisionModel(carrying, Scene(free.objects, allowed=free.allowed | {(grasp.name, b) for b in names}))
+        if (names := unchecked.get(key))
+        else held
+        for key in ("lift", "set_down")
     )
     scenes = []
     for i in range(len(task.via) + 1):  # leg i ends at via[i] (the last at the target)
@@ -789,5 +767,4 @@ def _grasp_scenes(arm, scene, task: Task) -> tuple[list, dict]:
             scenes.append(out_of)
         else:
             scenes.append(after)
-    contacts = {"lift": sorted(b for _, b in lifted), "set_down": sorted(b for _, b in lowered)}
-    return scenes, {key: names for key, names in contacts.items() if names}
+    return scenes, unchecked, hint
