@@ -224,27 +224,22 @@ class Tube:
         return np.isfinite(self.radius)
 
 
-def _cell_bounds(ta, tb, qa, qb, sa, va, sb, vb, lip):
-    """Per cell: (ok, at, radius) from the better end, with the samples' consistency check."""
+def _cell_bounds(ta, tb, qa, qb, ends, lip):
+    """Per cell: (ok, at, radius) from the better end, with the samples' consistency check.
+
+    ``ends``: per end, (σ̄, ‖v̄‖, h_max) of its samples (:func:`_speeds`).
+    """
     h = tb - ta
     out_r = np.full(h.shape, np.nan)
     out_at = np.zeros(h.shape, dtype=np.int64)
     gap = np.linalg.norm(qb - qa, axis=1)
-    for end, (s, v) in enumerate(((sa, va), (sb, vb))):
-        speed = np.linalg.norm(v, axis=1)
-        fits = np.isfinite(speed) & (h <= step_limit(s, speed, lip))
+    for end, (s, speed, h_max) in enumerate(ends):
+        fits = np.isfinite(speed) & (h <= h_max)
         r = np.where(fits, radius(np.where(fits, h, 0.0), s, speed, lip), np.nan)
         better = fits & (gap <= r) & ~(np.isfinite(out_r) & (out_r <= r))
         out_r = np.where(better, r, out_r)
         out_at = np.where(better, end, out_at)
     return np.isfinite(out_r), out_at, out_r
-
-
-def _reach(sigma, v, lip: float) -> np.ndarray:
-    """h_max (:func:`step_limit`) of samples (σ̄ (m,), v̄ (m, 7)); 0 where the branch has none (NaN)."""
-    speed = np.linalg.norm(v, axis=1)
-    with np.errstate(invalid="ignore"):
-        return np.where(np.isfinite(speed), step_limit(sigma, speed, lip), 0.0)
 
 
 def tube(
@@ -267,21 +262,18 @@ def tube(
     m0 = max(1, math.ceil((hi - lo) / max_step)) if hi > lo else 1
     pts_t = np.linspace(lo, hi, m0 + 1)
     pts_q = evaluate(pts_t)
-    pts_s, pts_v = _speeds(motion, pts_q)
+    pts_s, pts_v, pts_h = _speeds(motion, pts_q)  # σ̄, ‖v̄‖, h_max of every sample
     a, b = np.arange(m0), np.arange(1, m0 + 1)  # the cells to decide: indices into the point arrays
     done_a, done_b, done_at, done_r = [], [], [], []
     n_done = 0
     while a.size:
-        ok, at, r = _cell_bounds(
-            pts_t[a], pts_t[b], pts_q[a], pts_q[b], pts_s[a], pts_v[a], pts_s[b], pts_v[b], motion.lipschitz
-        )
+        ends = [(pts_s[i], pts_v[i], pts_h[i]) for i in (a, b)]
+        ok, at, r = _cell_bounds(pts_t[a], pts_t[b], pts_q[a], pts_q[b], ends, motion.lipschitz)
         # in the cells' order, each one before the k-th is kept or split: the k-th is split while
         # n_done + k < max_cells; a cell whose both ends certify less than min_step is not split
         # (hopeless: no cell of this tube with such an end can be proved from it)
         narrow = pts_t[b] - pts_t[a] < 2.0 * min_step
-        hopeless = (_reach(pts_s[a], pts_v[a], motion.lipschitz) < min_step) & (
-            _reach(pts_s[b], pts_v[b], motion.lipschitz) < min_step
-        )
+        hopeless = (pts_h[a] < min_step) & (pts_h[b] < min_step)
         split = ~ok & ~narrow & ~hopeless & (n_done + np.arange(a.size) < max_cells)
         keep = ~split
         done_a.append(a[keep])
@@ -294,12 +286,13 @@ def tube(
         sa, sb = a[split], b[split]
         mid = 0.5 * (pts_t[sa] + pts_t[sb])
         Qm = evaluate(mid)
-        Sm, Vm = _speeds(motion, Qm)
+        Sm, Vm, Hm = _speeds(motion, Qm)
         im = pts_t.size + np.arange(mid.size)
         pts_t = np.concatenate([pts_t, mid])
         pts_q = np.concatenate([pts_q, Qm])
         pts_s = np.concatenate([pts_s, Sm])
         pts_v = np.concatenate([pts_v, Vm])
+        pts_h = np.concatenate([pts_h, Hm])
         a = np.column_stack([sa, im]).ravel()
         b = np.column_stack([im, sb]).ravel()
     ca, cb = np.concatenate(done_a), np.concatenate(done_b)
@@ -315,11 +308,16 @@ def tube(
     )
 
 
-def _speeds(motion: SelfMotion, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """σ̄, v̄ of :meth:`SelfMotion.speeds` at the rows of Q that exist (σ̄ = 0, v̄ NaN elsewhere)."""
+def _speeds(motion: SelfMotion, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """σ̄, ‖v̄‖ and h_max (:func:`step_limit`) at the rows of Q (:meth:`SelfMotion.speeds`).
+
+    Where a row does not exist (NaN), or G is singular there: σ̄ = 0, ‖v̄‖ NaN, h_max 0.
+    """
     S = np.zeros(Q.shape[0])
     V = np.full(Q.shape, np.nan)
     fin = np.isfinite(Q).all(axis=1)
     if fin.any():
         S[fin], V[fin] = motion.speeds(Q[fin])
-    return S, V
+    speed = np.linalg.norm(V, axis=1)
+    with np.errstate(invalid="ignore"):
+        return S, speed, np.where(np.isfinite(speed), step_limit(S, speed, motion.lipschitz), 0.0)
