@@ -26,6 +26,7 @@ import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
+from test_ik_srs_rounded import iiwa_urdf
 
 import planner as pl
 from planner.collision import Scene, Shape
@@ -364,16 +365,18 @@ def test_self_motion_balls_hold_dense_samples(which):
 
 @pytest.mark.parametrize("theta4", [0.0, 1e-7, 1e-5])
 def test_a_tube_singular_all_along_is_not_halved(theta4):
-    """The iiwa 7 with the elbow (nearly) stretched: σ_min(G) ~ θ4 on the whole self-motion.
+    """The general G on the iiwa 7 with the elbow (nearly) stretched: σ_min(G) ~ θ4 all along.
 
     Every first-round cell's both ends certify less than min_step (h_max = σ̄ / (4 L_G ‖v̄‖) at
     the samples), so the tube evaluates its first samples only and leaves every cell unproved:
-    before, it halved them down to min_step (14-15 s of CPU for the collision= intervals).
+    before, it halved them down to min_step (14-15 s of CPU for the collision= intervals, which
+    now take the split bound on exact SRS arms: test_split_bound_proves_the_stretched_elbow).
     """
     arm = pl.robots.iiwa7()
     ik = pl.ik.SrsIK(arm)
     T = arm.fk(np.array([0.3, 0.8, -0.4, theta4, 0.5, -0.9, 0.2]))
     fam = cf._Family(ik, T)
+    motion = SelfMotion.of_arm_angle(arm, fam.motion.axis)
     b = next(b for b in range(fam.n_branches) if fam.limits[b])
     lo, hi = fam.limits[b][0]
     calls = []
@@ -383,14 +386,125 @@ def test_a_tube_singular_all_along_is_not_halved(theta4):
         calls.append(np.size(t))
         return branch(t)
 
-    cells = tube(ev, fam.motion, lo, hi, max_step=0.01, min_step=1e-6, max_cells=20_000)
+    cells = tube(ev, motion, lo, hi, max_step=0.01, min_step=1e-6, max_cells=20_000)
     assert len(calls) == 1 and not cells.proved.any()
     Q = cells.q[np.all(np.isfinite(cells.q), axis=1)]
     assert len(Q) > 100
-    sigma, v = fam.motion.speeds(Q)  # the reason: h_max below min_step at every sample
+    sigma, v = motion.speeds(Q)  # the reason: h_max below min_step at every sample
     with np.errstate(invalid="ignore", divide="ignore"):
-        h_max = np.where(sigma > 0, sigma / (4.0 * fam.motion.lipschitz * np.linalg.norm(v, axis=1)), 0.0)
+        h_max = np.where(sigma > 0, sigma / (4.0 * motion.lipschitz * np.linalg.norm(v, axis=1)), 0.0)
     assert np.all(np.nan_to_num(h_max) < 1e-6)
+
+
+# -- the split bound of an SRS arm's arm angle: G̃ = diag(J_s, J_w) -------------------------
+
+
+@pytest.fixture(scope="module")
+def srs_arms(tmp_path_factory):
+    """The iiwa 7 (exact) and pybullet's iiwa 14 text at full precision (misfit 2.2e-16: rpy's π/2)."""
+    path = tmp_path_factory.mktemp("split") / "iiwa14_pybullet.urdf"
+    path.write_text(iiwa_urdf(None))
+    arms = {"iiwa7": pl.robots.iiwa7(), "pybullet": pl.robots.from_urdf(str(path), tip="tool0")}
+    return {k: (arm, pl.ik.SrsIK(arm)) for k, arm in arms.items()}
+
+
+def _stretched_pose(arm, u, theta4):
+    """A configuration from fractions u (7,) of the ranges, |θ2|, |θ6| ≥ 0.1, θ4 given."""
+    q = arm.lower + np.asarray(u) * (arm.upper - arm.lower)
+    for j in (1, 5):
+        q[j] = math.copysign(max(abs(q[j]), 0.1), q[j])
+    q[3] = theta4
+    return q
+
+
+STRETCH = st.sampled_from([0.0, 1e-9, -1e-7, 1e-5, -1e-3, 3e-3, 1e-2, 0.3])
+FRACTIONS = st.lists(st.floats(0.05, 0.95), min_size=7, max_size=7)
+
+
+def test_split_lipschitz_constant_holds_on_random_pairs():
+    """‖G̃(q) − G̃(q')‖₂ ≤ L_G̃ ‖q − q'‖ on random pairs, G̃ from Pinocchio's joint Jacobian."""
+    arm = pl.robots.iiwa7()
+    motion = SelfMotion.of_srs_arm_angle(arm, np.array([0.0, 0.0, 1.0]))
+    rng = np.random.default_rng(5)
+    Q1 = rng.uniform(arm.lower, arm.upper, size=(400, 7))
+    Q2 = Q1 + rng.normal(scale=rng.choice([1e-3, 0.3, 1.0], size=(400, 1)), size=Q1.shape)
+
+    def G(q):
+        pin.computeJointJacobians(arm._model, arm.data, q)
+        W = pin.getJointJacobian(arm._model, arm.data, 7, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[3:]
+        out = np.zeros((6, 6))
+        out[:3, :3], out[3:, 3:] = W[:, :3], W[:, 4:]
+        return out
+
+    ratio = [np.linalg.norm(G(a) - G(b), ord=2) / np.linalg.norm(a - b) for a, b in zip(Q1, Q2, strict=True)]
+    assert max(ratio) <= motion.lipschitz == pytest.approx(math.sqrt(18.0))
+    assert max(ratio) > 0.3 * motion.lipschitz  # not vacuous
+
+
+@settings(max_examples=12, deadline=None, derandomize=True)
+@given(which=st.sampled_from(["iiwa7", "pybullet"]), u=FRACTIONS, theta4=STRETCH)
+def test_split_speed_is_the_branch_derivative(srs_arms, which, u, theta4):
+    """v̄ of G̃ against central differences of the closed form's branch, θ4 from 0 to 0.3.
+
+    And the general G's v̄ where G is not singular (the same q'); at the stretched elbow only
+    G̃ has one.
+    """
+    arm, ik = srs_arms[which]
+    T = arm.fk(_stretched_pose(arm, u, theta4))
+    fam = cf._Family(ik, T)
+    assert fam.motion.split
+    general = SelfMotion.of_arm_angle(arm, fam.motion.axis)
+    checked = 0
+    for b in range(fam.n_branches):
+        for lo, hi in fam.limits[b]:
+            if hi - lo < 0.02:
+                continue
+            t = np.linspace(lo + 0.005, hi - 0.005, 6)
+            ev = _branch_of(ik, T, b)
+            d = 1e-6
+            fd = (ev(t + d) - ev(t - d)) / (2 * d)
+            sigma, v = fam.motion.speeds(ev(t))
+            ok = np.isfinite(fd).all(axis=1) & (sigma > 1e-3)
+            assert np.abs(v[ok] - fd[ok]).max(initial=0.0) <= 1e-6 * (1.0 + np.abs(fd[ok]).max(initial=0.0))
+            s_g, v_g = general.speeds(ev(t))
+            good = ok & (s_g > 1e-3)
+            assert np.abs(v_g[good] - v[good]).max(initial=0.0) <= 1e-8
+            checked += int(ok.sum())
+    assert checked > 0
+
+
+@settings(max_examples=6, deadline=None, derandomize=True)
+@given(which=st.sampled_from(["iiwa7", "iiwa14"]), u=FRACTIONS, theta4=STRETCH)
+def test_split_bound_proves_the_stretched_elbow(which, u, theta4):
+    """With a ball at the elbow, θ4 from 0 to 0.3: the free intervals against a dense scan.
+
+    Nearly all of the parameter is decided (free or colliding) and each proved ball holds the
+    branch's dense samples. With the general G at |θ4| ≤ 3e-3 all of it was undecided (and the
+    call took 9-23 s of CPU near 1e-3).
+    """
+    arm = pl.robots.iiwa7() if which == "iiwa7" else pl.robots.iiwa14()
+    ik = pl.ik.SrsIK(arm)
+    q = _stretched_pose(arm, u, theta4)
+    T = arm.fk(q)
+    data = arm._model.createData()
+    pin.forwardKinematics(arm._model, data, q)
+    pose = np.eye(4)
+    pose[:3, 3] = data.oMi[4].translation + 0.12 * _unit(np.array([u[0] - 0.5, u[1] - 0.5, 1.0]))
+    cm = CollisionModel(arm, Scene([SceneObject("ball", (Shape.sphere(0.05, pose=pose),))]))
+    found = cf.free_intervals(ik, T, cm)
+    check_against_scan(ik, T, cm, found, n=4000)
+    span = sum(hi - lo for ivs in found.limits for lo, hi in ivs)
+    undecided = sum(hi - lo for ivs in found.unproven for lo, hi in ivs)
+    assert span > 0.1 and undecided <= 1e-3 * span, (span, undecided, found.unproven)
+    fam = cf._Family(ik, T)
+    for b in range(fam.n_branches):
+        for lo, hi in fam.limits[b][:1]:
+            ev = _branch_of(ik, T, b)
+            cells = tube(ev, fam.motion, lo, min(hi, lo + 0.2), max_step=0.05, min_step=1e-6, max_cells=2000)
+            for k in np.flatnonzero(cells.proved)[:: max(1, cells.proved.sum() // 8)]:
+                Q = ev(np.linspace(cells.t[k], cells.t[k + 1], 40))
+                dist = np.linalg.norm(Q - cells.center[k], axis=1)
+                assert np.nanmax(dist) <= cells.radius[k] + 1e-12
 
 
 @pytest.mark.parametrize("which", ["armar", "srs"])

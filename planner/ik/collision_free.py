@@ -73,6 +73,11 @@ __all__ = [
     "EXACT_WITHIN",
 ]
 
+#: Up to this axes' misfit [m, rad] an SRS arm's arm angle takes the bound without the task
+#: rows (:meth:`SelfMotion.of_srs_arm_angle`): a URDF written at full precision has 2.2e-16 (its
+#: rpy's π/2), and the branch's departure from the ideal structure, ~misfit · h / σ̄ over a cell,
+#: stays far below the radius's 1e-12 allowance; beyond it, the general G.
+SPLIT_MISFIT = 1e-14
 #: Boundary tolerance [rad of the parameter] of :func:`free_intervals`.
 TOL = 1e-6
 #: A stretch found in collision is sampled this finely [rad]; also the widest tube cell.
@@ -125,7 +130,10 @@ class _Family:
             G = T @ form.Minv
             w = G[:3, :3] @ form.W0 + G[:3, 3] - form.S
             norm = float(np.linalg.norm(w))
-            self.motion = SelfMotion.of_arm_angle(arm, w / norm if norm > 0 else np.array([0.0, 0.0, 1.0]))
+            u = w / norm if norm > 0 else np.array([0.0, 0.0, 1.0])
+            # SRS to rounding: the bound without the task rows (sharp at the stretched elbow)
+            exact = ik.params.misfit <= SPLIT_MISFIT and norm > 0
+            self.motion = SelfMotion.of_srs_arm_angle(arm, u) if exact else SelfMotion.of_arm_angle(arm, u)
             self.limits = [list(ivs) for ivs in ik.branch_intervals(T)]
             self.approximate = _why_approximate(ik._marked(T, []))
         else:

@@ -43,6 +43,23 @@ offsets from joint i + 1 to joint 7. So ‖∂ξ_i[d]‖² ≤ (√i ρ_i / L + 
 L_G² = Σ_i of that + L_c² (L_c: the row c's constant, 0 for a joint, √3 for the arm angle). The
 Frobenius norm bounds the spectral one.
 
+**The SRS arm angle: a G without the task rows.** On an arm that is exactly SRS (axes 1–3 meet
+at the shoulder, 5–7 at the wrist: :attr:`SrsParams.misfit` = 0) the arm angle's branch turns
+the shoulder frame about the fixed shoulder–wrist axis u, R₀₃(ψ) = Rot(u, ψ) R₀₃(0), keeps θ4
+(fixed by |W − S|) and holds the hand still. So its world angular velocities are u from joints
+1–3 and 0 from the whole chain: with J_s = [ω₁ ω₂ ω₃] and J_w = [ω₅ ω₆ ω₇] the world axes,
+
+    G̃(q) q' = (u; −u),   G̃ = diag(J_s, J_w)   (6 × 6 on joints 1–3, 5–7; q₄' = 0).
+
+The bound above holds with G̃ for G (its right-hand side is constant too), σ̄ = σ_min(G̃) =
+min(σ_min(J_s), σ_min(J_w)) and the same ‖v̄‖ (the same q'). An axis ω_i turns only with the
+joints before it, ‖∂ω_i[d]‖ ≤ Σ_{k<i} |d_k| ≤ √(i − 1) ‖d‖ (1-based i), so L_G̃² = Σ_{i ∈ {1,2,3,5,6,7}}
+(i − 1) = 18, whatever the link lengths (:func:`split_lipschitz`). G̃ is singular only where a
+spherical joint is (θ2 or θ6 at 0), not at the stretched elbow, where the task rows of J lose
+rank and σ_min(G) ~ |θ4|: on the iiwa 7 at θ4 = 1e-3 the widest certified half-cell h_max is
+5e-3 rad with G̃ against 1.6e-6 with G, 2.5e-2 against 5.6e-3 at a random pose
+(:meth:`SelfMotion.of_srs_arm_angle`).
+
 What is proved and what is not: the bound is exact arithmetic up to the stated rounding
 allowances (σ̄ is reduced by 10⁻¹², r grown by 10⁻¹²); it needs a revolute arm and the branch's
 continuity between samples (checked as above, not proved); for an SRS arm that is SRS only to
@@ -59,7 +76,7 @@ import numpy as np
 from planner.errors import InvalidInput
 from planner.kinematics.chain import revolute_frames
 
-__all__ = ["SelfMotion", "Tube", "lipschitz", "radius", "tube"]
+__all__ = ["SelfMotion", "Tube", "lipschitz", "radius", "split_lipschitz", "tube"]
 
 #: Length scale L [m] of the linear rows of G (the arms here reach about a metre).
 SCALE = 1.0
@@ -91,6 +108,19 @@ def lipschitz(arm, *, row_constant: float = 0.0, scale: float = SCALE) -> float:
         moved = math.sqrt(float(np.sum(rho[i + 1 :] ** 2)))
         total += (omega * rho[i] / scale + moved / scale) ** 2 + omega**2
     return math.sqrt(total) * (1.0 + _ROUND)
+
+
+#: The SRS arm angle's G̃ (module notes): its blocks' joints (0-based), shoulder and wrist.
+SHOULDER, WRIST = (0, 1, 2), (4, 5, 6)
+
+
+def split_lipschitz() -> float:
+    """Return L_G̃ = √18, a Lipschitz constant of G̃(q) = diag(J_s, J_w) in ‖·‖₂ (module notes).
+
+    The world axis ω_i (0-based i) turns only with the i joints before it: ‖∂ω_i[d]‖ ≤ √i ‖d‖,
+    so L_G̃² = Σ_{i ∈ SHOULDER ∪ WRIST} i.
+    """
+    return math.sqrt(float(sum(SHOULDER) + sum(WRIST))) * (1.0 + _ROUND)
 
 
 def jacobians(arm, Q: np.ndarray) -> np.ndarray:
@@ -130,13 +160,16 @@ class SelfMotion:
     axis : ndarray (3,) or None
         The unit shoulder–wrist axis u when t is the arm angle (then ``joint`` is None).
     lipschitz : float
-        L_G of :func:`lipschitz`.
+        L_G of :func:`lipschitz` (L_G̃ of :func:`split_lipschitz` when ``split``).
+    split : bool
+        The SRS arm angle's G̃ = diag(J_s, J_w) instead of G (module notes).
     """
 
     arm: object
     joint: int | None
     axis: np.ndarray | None
     lipschitz: float
+    split: bool = False
 
     @classmethod
     def of_joint(cls, arm, joint: int) -> SelfMotion:
@@ -149,14 +182,30 @@ class SelfMotion:
         u = np.asarray(axis, dtype=float)
         return cls(arm, None, u / np.linalg.norm(u), lipschitz(arm, row_constant=math.sqrt(3.0)))
 
+    @classmethod
+    def of_srs_arm_angle(cls, arm, axis: np.ndarray) -> SelfMotion:
+        """Return the G̃ bound for the arm angle about ``axis`` (3,) of an exactly SRS arm (module notes).
+
+        The caller vouches for the structure (axes 1–3 and 5–7 meeting in points, as
+        :class:`~planner.ik.SrsIK` finds with a misfit of 0); the tube's sample check still
+        catches a branch that is not this one.
+        """
+        if arm.n != 7:
+            raise InvalidInput(f"{arm!r}: the SRS arm-angle bound needs 7 joints, got {arm.n}")
+        u = np.asarray(axis, dtype=float)
+        return cls(arm, None, u / np.linalg.norm(u), split_lipschitz(), split=True)
+
     def speeds(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return σ̄ (N,) = σ_min(G(q)) less the rounding allowance, and v̄ (N, 7) = G⁻¹e₇.
 
-        At configurations Q (N, 7) of a branch. σ̄ ≤ 0 where G is singular (v̄ then NaN).
+        At configurations Q (N, 7) of a branch. σ̄ ≤ 0 where G is singular (v̄ then NaN). With
+        ``split``, σ̄ = σ_min(G̃) and v̄ solves G̃ v̄ = (u; −u), v̄₄ = 0.
         """
         N = Q.shape[0]
-        G = np.zeros((N, 7, 7))
         J = jacobians(self.arm, Q)
+        if self.split:
+            return self._split_speeds(J)
+        G = np.zeros((N, 7, 7))
         G[:, :3] = J[:, :3] / SCALE
         G[:, 3:6] = J[:, 3:]
         if self.joint is not None:
@@ -171,6 +220,21 @@ class SelfMotion:
             e = np.zeros((int(good.sum()), 7, 1))
             e[:, 6] = 1.0
             v[good] = np.linalg.solve(G[good], e)[..., 0]
+        return sigma, v
+
+    def _split_speeds(self, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """σ̄ and v̄ of G̃ = diag(J_s, J_w) from the Jacobians J (N, 6, 7)."""
+        Js, Jw = J[:, 3:, list(SHOULDER)], J[:, 3:, list(WRIST)]
+        sigma = np.minimum(*(np.linalg.svd(M, compute_uv=False)[:, -1] for M in (Js, Jw)))
+        norm = np.sqrt(np.sum(Js * Js, axis=(1, 2)) + np.sum(Jw * Jw, axis=(1, 2)))
+        sigma = sigma - _ROUND * (1.0 + norm)
+        v = np.full((J.shape[0], 7), np.nan)
+        good = sigma > 0
+        if good.any():
+            u = np.broadcast_to(self.axis, (int(good.sum()), 3))[..., None]
+            v[good] = 0.0
+            v[np.ix_(good, SHOULDER)] = np.linalg.solve(Js[good], u)[..., 0]
+            v[np.ix_(good, WRIST)] = np.linalg.solve(Jw[good], -u)[..., 0]
         return sigma, v
 
 
