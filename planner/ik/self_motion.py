@@ -231,6 +231,7 @@ class SelfMotion:
         v = np.full((J.shape[0], 7), np.nan)
         good = sigma > 0
         if good.any():
+            assert self.axis is not None  # of_srs_arm_angle sets it
             u = np.broadcast_to(self.axis, (int(good.sum()), 3))[..., None]
             v[good] = 0.0
             v[np.ix_(good, SHOULDER)] = np.linalg.solve(Js[good], u)[..., 0]
