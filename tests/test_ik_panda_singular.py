@@ -186,6 +186,28 @@ def test_stretched_elbow(arms, drawn):
     _check(ik, q, q_ref, slack=slack)
 
 
+@settings(_SETTINGS, max_examples=30)
+@given(
+    u=st.lists(st.floats(0.01, 0.99), min_size=7, max_size=7),
+    sign=st.sampled_from([-1.0, 1.0]),
+    exponent=st.floats(-8.0, -6.5),
+)
+def test_stretched_elbow_nearest_to_a_solution_is_that_solution(arms, u, sign, exponent):
+    """|q4 − φ4| = 1e-8 … 3e-7: nearest(fk(q), q) is q (to 1e-9), on every side of the fold.
+
+    There the pose fixes the turn of q3 against q5 only to ~τ / |q4 − φ4|: the closed form's own
+    row at q7 was 1.4–3.9e-6 rad from q in 3 of 400 random draws (pose errors 2e-13 and 0), so
+    "the nearest solution to a solution" was not that solution; the local solve now runs there.
+    """
+    ik = arms["erd"]
+    q = ik.lower + np.array(u) * (ik.upper - ik.lower)
+    q[3] = _phi4(ik) + sign * 10.0**exponent
+    T = ik.arm.fk(q)
+    s = ik.nearest(T, q)
+    assert _is_answer(ik, s, T)
+    assert float(np.linalg.norm(s - q)) <= 1e-9
+
+
 @_SETTINGS
 @given(drawn=_seeds("through_shoulder"))
 def test_joint5_axis_through_the_shoulder(arms, drawn):

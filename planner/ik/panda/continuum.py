@@ -60,7 +60,11 @@ q7 window round q7* (:meth:`ContinuumRefiner.aligned_window`) on a grid of
 Each result is a candidate only when it passes the solver's answer check (within the
 limits, T(q) reproduces T* by forward kinematics): the nearest of the candidates and the
 closed form's answer is returned. It runs when q_ref or the answer has |sin q2| <
-:data:`NEAR_SHOULDER` or |q4 − q4*| < :data:`NEAR_CONTINUUM`, or q_ref has a joint within
+:data:`NEAR_SHOULDER` or |q4 − q4*| < :data:`NEAR_CONTINUUM`, or is next to the stretched elbow
+(|q4 − φ4| < :data:`NEAR_STRETCHED`: there the elbow triangle closes, the pose fixes mostly the
+turn of q3 against q5 only to ~τ / |q4 − φ4| for a pose error τ, and the closed form's row at a
+solution's own q7 was seen 1.4–3.9e-6 rad from it with |q4 − φ4| = 3e-8 … 1.2e-7, both
+reproducing the pose to 2e-13), or q_ref has a joint within
 :data:`NEAR_LIMIT` of a limit, or (an aligned arm) T is next to the aligned set; elsewhere
 nothing here runs.
 """
@@ -72,14 +76,23 @@ from operator import sub
 
 import numpy as np
 
-from planner.ik.panda.closed_form import SINGULAR_SPLIT
+from planner.ik.panda.closed_form import SINGULAR_SPLIT, constants
 from planner.ik.panda.structure import PandaParams
 from planner.ik.polish import Polisher
 
-__all__ = ["DESCENT_TOL", "NEAR_ALIGNED", "NEAR_CONTINUUM", "NEAR_LIMIT", "NEAR_SHOULDER", "ContinuumRefiner"]
+__all__ = [
+    "DESCENT_TOL",
+    "NEAR_ALIGNED",
+    "NEAR_CONTINUUM",
+    "NEAR_LIMIT",
+    "NEAR_SHOULDER",
+    "NEAR_STRETCHED",
+    "ContinuumRefiner",
+]
 
 NEAR_CONTINUUM = 1e-2  # rad: |q4 − q4*| of q_ref or of the answer below this: the local solve runs
 NEAR_SHOULDER = 1e-3  # |sin q2| of q_ref or of the answer below this: the local solve runs
+NEAR_STRETCHED = 1e-4  # rad: |q4 − φ4| of q_ref or of the answer below this: the local solve runs
 NEAR_LIMIT = 1e-6  # rad: a joint of q_ref or of the answer this close to a limit: the local solve runs
 _POLISHED_TOL = 5e-13  # ‖e‖ [m, rad] a polished start must reach before its descent (< DESCENT_TOL)
 DESCENT_TOL = 1e-12  # ‖e‖ [m, rad] the descent keeps (planner.ik.solve_numeric's tightest tol)
@@ -119,6 +132,7 @@ class ContinuumRefiner:
     def __init__(self, arm, params: PandaParams, passes, split, window_nearest):
         self._params = params
         self._elbow = tuple(float(e) for e in params.elbow_singular)
+        self._stretched = float(constants(params)[2])  # φ4: the elbow triangle closes
         self.lower, self.upper = params.lower, params.upper
         self._lower, self._upper = self.lower.tolist(), self.upper.tolist()  # Python floats for runs()
         self._passes = passes
@@ -194,8 +208,9 @@ class ContinuumRefiner:
         """Return whether the local solve runs for the pose T, q_ref (7,) and the answer q (7,).
 
         When q_ref or q is next to a continuum (|sin q2| < :data:`NEAR_SHOULDER`, |q4 − q4*| <
-        :data:`NEAR_CONTINUUM`) or q_ref has a joint within :data:`NEAR_LIMIT` of a limit (not
-        the answer: a nearest answer often rests on a limit), or T is next to the aligned set.
+        :data:`NEAR_CONTINUUM`) or to the stretched elbow (|q4 − φ4| < :data:`NEAR_STRETCHED`),
+        or q_ref has a joint within :data:`NEAR_LIMIT` of a limit (not the answer: a nearest
+        answer often rests on a limit), or T is next to the aligned set.
         In Python floats: it runs on every call of ``nearest``.
         """
         r = q_ref.tolist()
@@ -203,6 +218,8 @@ class ContinuumRefiner:
         if abs(math.sin(r[1])) < NEAR_SHOULDER or abs(math.sin(a1)) < NEAR_SHOULDER:
             return True
         if self._elbow and any(min(abs(r[3] - e), abs(a3 - e)) < NEAR_CONTINUUM for e in self._elbow):
+            return True
+        if min(abs(r[3] - self._stretched), abs(a3 - self._stretched)) < NEAR_STRETCHED:
             return True
         if min(min(map(sub, r, self._lower)), min(map(sub, self._upper, r))) < NEAR_LIMIT:
             return True
