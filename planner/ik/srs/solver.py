@@ -1352,15 +1352,18 @@ class SrsIK:
         """Return the rows Q (k, 7) that pass :meth:`_passes`, a failing row polished first.
 
         A row that still fails after the polish is dropped when it came from the widened
-        limits only (``strict`` False: not a solution within the limits after all) or on
+        limits only (``strict`` False: not a solution within the limits after all), on
         NearIK's ideal arm (``band`` False: its poses are another arm's, which it may reach
         within its limits only approximately; seen at θ2 = θ4 = −1e-8 on pybullet's 6-decimal
-        iiwa 14, rows at 2.7e-8 after the polish), else :meth:`_verified` raises SolverError
-        for it. ``final`` (rows returned as they are:
-        solve, solve_all): a polished row must be a solution (:meth:`_finished`), dropped when
-        it passes :meth:`_passes` but misses SOLUTION_TOL; on an arm SRS only to a misfit every
-        row is made one (:meth:`_exact_rows`). nearest's candidates are not final: its answer
-        is made a solution by :meth:`_to_solution`, which searches further where one stalls.
+        iiwa 14, rows at 2.7e-8 after the polish) or on an arm SRS only to a misfit (the ideal
+        row's real counterpart next to a double singularity can lie beyond a limit the row is
+        on: seen on the 11-decimal iiwa 14 at θ2 = 2e-8, θ4 = 9e-7 with q1 and q7 on limits,
+        1.3e-7 m off after the polish), else :meth:`_verified` raises SolverError for it.
+        ``final`` (rows returned as they are: solve, solve_all): a polished row must be a
+        solution (:meth:`_finished`), dropped when it passes :meth:`_passes` but misses
+        SOLUTION_TOL; on an arm SRS only to a misfit every row is made one
+        (:meth:`_exact_rows`). nearest's candidates are not final: its answer is made a
+        solution by :meth:`_to_solution`, which searches further where one stalls.
         """
         ok = self._passes(T[None], Q[None])[0]
         if not ok.all():
@@ -1371,7 +1374,7 @@ class SrsIK:
                     x = self._finished(T, p) if final else None
                     if x is None:
                         if not self._passes(T[None], p[None, None])[0, 0]:
-                            if inside and self.band:
+                            if inside and self.band and not self._inexact:
                                 self._verified(T, p, what)  # raises SolverError, saying why
                             continue
                         if final:  # within 1e-9 but not a solution
