@@ -6,6 +6,8 @@
  * the last row up; every element of x sees the same IEEE operations, in the same order, as
  * band_solve.band_solve_numpy's (compiled without fused multiply-add). */
 
+#include <stdint.h>
+
 /* One column (r = 1): the same operations in the same order, the forward updates one vector
  * over d (the factor's column and x are contiguous there). */
 static void band_solve_1(int n, int kd, const double *ab, double *restrict x)
@@ -62,4 +64,32 @@ void band_solve(int n, int kd, const double *ab, int r, double *x)
                 xd[c] -= l * xi[c];
         }
     }
+}
+
+/* The Hessian's lower band from interval blocks (planner.trajopt.hand_newton.Spline.band): out
+ * (size,) zeroed, then out[destination[i]] += values[source[i] - offset] for i = first … last − 1
+ * in order (numpy.bincount's sums of values[source] over destination, from +0, the same order). */
+void band_scatter(int64_t size, int64_t first, int64_t last, const int64_t *source, const int64_t *destination,
+                  int64_t offset, const double *values, double *out, int zero)
+{
+    int64_t i;
+    if (zero)
+        for (i = 0; i < size; i++)
+            out[i] = 0.0;
+    for (i = first; i < last; i++)
+        out[destination[i]] += values[source[i] - offset];
+}
+
+/* The rows' Jacobian (planner.trajopt.hand_newton._Problem.stacked_jacobian): A (size,) zeroed,
+ * then for each entry e = 0 … count − 1 in order A[index[e]] += J[jacobian[e]] · b[basis[e]], or
+ * b[basis[e]] alone where jacobian[e] < 0 (a joint row: D = I), one product each, repeats summed
+ * in order from +0 as numpy.add.at sums them. */
+void rows_scatter(int64_t size, int64_t count, const int64_t *index, const int64_t *jacobian,
+                  const int64_t *basis, const double *J, const double *b, double *A)
+{
+    int64_t e;
+    for (e = 0; e < size; e++)
+        A[e] = 0.0;
+    for (e = 0; e < count; e++)
+        A[index[e]] += jacobian[e] < 0 ? b[basis[e]] : J[jacobian[e]] * b[basis[e]];
 }

@@ -57,6 +57,11 @@ def _library():
             i32, ptr = ctypes.c_int, ctypes.c_void_p
             lib.band_solve.argtypes = [i32, i32, ptr, i32, ptr]
             lib.band_solve.restype = None
+            i64 = ctypes.c_int64
+            lib.band_scatter.argtypes = [i64, i64, i64, ptr, ptr, i64, ptr, ptr, i32]
+            lib.band_scatter.restype = None
+            lib.rows_scatter.argtypes = [i64, i64, ptr, ptr, ptr, ptr, ptr, ptr]
+            lib.rows_scatter.restype = None
         _LIBRARY.append(lib)
     return _LIBRARY[0]
 

@@ -346,8 +346,15 @@ class Spline:
         """Return LAPACK's lower band (4n, P n) of the Hessian from interval blocks (N, 4, n, 4, n) in C."""
         n = self.layout.n
         source, destination = self._scatter
-        ab = np.bincount(destination, weights=blocks.ravel()[source], minlength=4 * n * self.P * n)
-        return ab.reshape(4 * n, self.P * n)
+        lib = compiled_band_solve()
+        if lib is not None:  # bincount's sums, in its order, without the gathered copy (band_solve.c)
+            values = np.ascontiguousarray(blocks, dtype=float)
+            ab = np.empty((4 * n, self.P * n))
+            lib.band_scatter(ab.size, 0, source.size, source.ctypes.data, destination.ctypes.data, 0,
+                             values.ctypes.data, ab.ctypes.data, 1)  # fmt: skip
+            return ab
+        flat = np.bincount(destination, weights=blocks.ravel()[source], minlength=4 * n * self.P * n)
+        return flat.reshape(4 * n, self.P * n)
 
     def sparse_band(self, blocks: dict[int, np.ndarray]) -> np.ndarray:
         """Return :meth:`band` of interval blocks zero but on the intervals ``blocks`` {k: (4, n, 4, n)}.
@@ -361,13 +368,24 @@ class Spline:
         source, destination = self._scatter
         starts, size = self._interval_starts, 16 * n * n
         keys = sorted(blocks)
+        lib = compiled_band_solve()
+        if lib is not None:  # bincount's sums over the intervals in order, as below (band_solve.c)
+            ab = np.empty((4 * n, self.P * n))
+            for i, k in enumerate(keys):
+                values = np.ascontiguousarray(blocks[k], dtype=float)
+                lib.band_scatter(ab.size, int(starts[k]), int(starts[k + 1]), source.ctypes.data,
+                                 destination.ctypes.data, k * size, values.ctypes.data, ab.ctypes.data,
+                                 int(i == 0))  # fmt: skip
+            if not keys:
+                ab[:] = 0.0
+            return ab
         parts = [slice(starts[k], starts[k + 1]) for k in keys]
         weights = np.concatenate(
             [blocks[k].ravel()[source[part] - k * size] for k, part in zip(keys, parts, strict=True)]
         )
         index = np.concatenate([destination[part] for part in parts])
-        ab = np.bincount(index, weights=weights, minlength=4 * n * self.P * n)
-        return ab.reshape(4 * n, self.P * n)
+        flat = np.bincount(index, weights=weights, minlength=4 * n * self.P * n)
+        return flat.reshape(4 * n, self.P * n)
 
     def gather(self, window: np.ndarray, k: int, *, out: np.ndarray | None = None) -> np.ndarray:
         """Return the rows' Jacobian (r, P n) in the variables of a Jacobian (r, 4, n) in C[k : k + 4].
@@ -980,7 +998,7 @@ class _Problem:
         )
         self._position_values = np.array([self.rows[r][1] for r in self.position_rows]).reshape(-1, 3)
         self._joint_values = np.array([self.rows[r][1] for r in self._joint_rows]).reshape(-1, n)
-        self._scatters: dict[bytes, tuple[np.ndarray, np.ndarray, bool]] = {}  # _scatter() by intervals
+        self._scatters: dict[bytes, tuple] = {}  # _scatter() by intervals
         self._free_indices: dict[bytes, dict[int, int]] = {}  # _free_index() by mask
         # the position rows' multipliers in λ (3, M): column m those of the m-th position row
         self._multiplier_index = self.offsets[self.position_rows][None, :] + np.arange(3)[:, None]
@@ -1083,7 +1101,6 @@ class _Problem:
         Apart: the line search's last projection at a trial point (converged, or abandoned)
         uses the values alone (1 of its ~5 calls per trial point).
         """
-        n = self.n
         active = [] if self.bounds is None else self.bounds.active
         ks, bs, _, Q = self._points(C, s)
         g = np.empty(self.size + len(active))
@@ -1091,7 +1108,7 @@ class _Problem:
         if self.position_rows:
             P_all, J_all = self.point_jacobian(Q[self.position_rows].T)
             g[self._position_index] = (P_all.reshape(-1, 3) - self._position_values).ravel()
-            J = J_all.reshape(-1, n, 3).transpose(0, 2, 1)  # (M, 3, n)
+            J = J_all  # (M n 3,): (M, n, 3) row-major
         if self._joint_rows:
             g[self._joint_index] = (Q[self._joint_rows] - self._joint_values).ravel()
         if active:
@@ -1102,32 +1119,44 @@ class _Problem:
 
     def stacked_jacobian(self, state: tuple) -> np.ndarray:
         """Return :meth:`stacked_rows`' Jacobian from :meth:`stacked_values`' ``state``."""
-        ks, bs, J, held = state
+        ks, bs, J_flat, held = state
         sp, n = self.spline, self.n
-        values = []  # the Jacobian's entries, in the scatter's order
-        if J is not None:
-            values.append((J[:, :, None, :] * bs[self.position_rows][:, None, :, None]).ravel())
-        if self._joint_rows:
-            values.append(np.repeat(bs[self._joint_rows][:, None, :], n, axis=1).ravel())
-        index, used, unique = self._scatter(ks)
-        weights = (values[0] if len(values) == 1 else np.concatenate(values))[used]
-        A = np.zeros((self.size + held, sp.P * n))
-        flat = A[: self.size].reshape(-1)  # a view
-        if unique:  # bincount's sums of one term: 0 + w (−0 made +0, else w)
-            flat[index] = weights + 0.0
-        else:  # repeated blocks (a free end): in order from 0, as bincount sums them
-            np.add.at(flat, index, weights)
+        index, used, unique, (jacobian, basis) = self._scatter(ks)
+        lib = compiled_band_solve()
+        if lib is not None:  # the products and sums below, one entry at a time (band_solve.c)
+            A = np.empty((self.size + held, sp.P * n))
+            b = np.ascontiguousarray(bs, dtype=float)
+            lib.rows_scatter(self.size * sp.P * n, index.size, index.ctypes.data, jacobian.ctypes.data,
+                             basis.ctypes.data, None if J_flat is None else J_flat.ctypes.data,
+                             b.ctypes.data, A.ctypes.data)  # fmt: skip
+        else:
+            values = []  # the Jacobian's entries, in the scatter's order
+            if J_flat is not None:
+                J = J_flat.reshape(-1, n, 3).transpose(0, 2, 1)  # (M, 3, n)
+                values.append((J[:, :, None, :] * bs[self.position_rows][:, None, :, None]).ravel())
+            if self._joint_rows:
+                values.append(np.repeat(bs[self._joint_rows][:, None, :], n, axis=1).ravel())
+            weights = (values[0] if len(values) == 1 else np.concatenate(values))[used]
+            A = np.zeros((self.size + held, sp.P * n))
+            flat = A[: self.size].reshape(-1)  # a view
+            if unique:  # bincount's sums of one term: 0 + w (−0 made +0, else w)
+                flat[index] = weights + 0.0
+            else:  # repeated blocks (a free end): in order from 0, as bincount sums them
+                np.add.at(flat, index, weights)
         if held:
             assert self.bounds is not None and len(self.bounds.active) == held  # the values' set
             A[self.size :] = self.bounds.jacobian_rows()
         return A
 
-    def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-        """Return (flat indices into the rows' Jacobian (m, P n), mask of the entries on variables, unique).
+    def _scatter(self, ks: np.ndarray) -> tuple:
+        """Return (index, used, unique, factors): the scatter of the rows' Jacobian (m, P n).
 
-        The entries in :meth:`stacked_rows`' order: the position groups' (group, row, a, joint),
-        then the joint groups' (group, joint, a) (their D = I: the diagonal alone). ``unique``:
-        no index repeats (else a free end's repeated blocks sum). Kept by ks.
+        ``index``: the flat indices into it of the entries on variables, ``used`` their mask. The
+        entries in :meth:`stacked_rows`' order: the position groups' (group, row, a, joint), then
+        the joint groups' (group, joint, a) (their D = I: the diagonal alone). ``unique``:
+        no index repeats (else a free end's repeated blocks sum). ``factors``: (jacobian, basis)
+        of each entry on a variable, where its two factors are in the FK's flat Jacobian (−1: a
+        joint row's 1) and in bs (G, 4), for the compiled scatter. Kept by ks.
         """
         key = ks.tobytes()
         if key not in self._scatters:
@@ -1148,7 +1177,23 @@ class _Problem:
             index = np.concatenate([i.ravel() for i, _ in parts])
             used = np.concatenate([u.ravel() for _, u in parts])
             index = index[used]
-            self._scatters[key] = index, used, bool(np.unique(index).size == index.size)
+            # each entry's factors for the kernel: its flat index in the FK's Jacobian (M, n, 3),
+            # column-major as read, or −1 for a joint row's 1; and its basis weight's in bs (G, 4)
+            factors = []
+            if self.position_rows:
+                shape = (len(self.position_rows), 3, 4, n)
+                m, i, a, j = np.meshgrid(*(np.arange(d) for d in shape), indexing="ij")
+                rows = np.array(self.position_rows)[m]
+                factors.append(((m * n + j) * 3 + i, rows * 4 + a))
+            if self._joint_rows:
+                g, _, a = np.meshgrid(*(np.arange(d) for d in (len(self._joint_rows), n, 4)), indexing="ij")
+                factors.append((np.full(g.shape, -1), np.array(self._joint_rows)[g] * 4 + a))
+            jacobian, basis = (
+                np.ascontiguousarray(np.concatenate([f[side].ravel() for f in factors])[used], dtype=np.int64)
+                for side in (0, 1)
+            )
+            index = np.ascontiguousarray(index, dtype=np.int64)
+            self._scatters[key] = index, used, bool(np.unique(index).size == index.size), (jacobian, basis)
         return self._scatters[key]
 
     def _points(self, C: np.ndarray, s: np.ndarray) -> tuple:
@@ -1203,8 +1248,7 @@ class _Problem:
             else:
                 g, D = Q[r] - value, self.eye
             out.append((int(ks[r]), bs[r], windows[r], g, D, Hp))
-        J = J_all.reshape(-1, n, 3).transpose(0, 2, 1) if self.position_rows else None  # (M, 3, n)
-        return out, (ks, bs, J, 0)
+        return out, (ks, bs, J_all if self.position_rows else None, 0)
 
     def _free_index(self, free) -> dict[int, int]:
         """Return {via index: its column among the free times} of the mask ``free`` (m,) (kept by mask)."""
