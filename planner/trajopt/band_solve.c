@@ -6,6 +6,7 @@
  * the last row up; every element of x sees the same IEEE operations, in the same order, as
  * band_solve.band_solve_numpy's (compiled without fused multiply-add). */
 
+#include <math.h>
 #include <stdint.h>
 
 /* One column (r = 1): the same operations in the same order, the forward updates one vector
@@ -92,4 +93,44 @@ void rows_scatter(int64_t size, int64_t count, const int64_t *index, const int64
         A[e] = 0.0;
     for (e = 0; e < count; e++)
         A[index[e]] += jacobian[e] < 0 ? b[basis[e]] : J[jacobian[e]] * b[basis[e]];
+}
+
+/* The equilibration of planner.trajopt.hand_newton._Kkt: K (m, m) row-major; scale_i =
+ * 1 / √max(max_j |K_ij|, 1e-300) (a NaN propagated, as numpy's max and maximum do), and out
+ * (m, m) column-major (LAPACK's getrf reads it so) = (scale_i K_ij) scale_j: numpy's
+ * scale[:, None] * K * scale, the same operations. */
+void equilibrate(int64_t m, const double *K, double *scale, double *out)
+{
+    int64_t i, j;
+    for (i = 0; i < m; i++) {
+        double big = 0.0;
+        for (j = 0; j < m; j++) {
+            double a = fabs(K[i * m + j]);
+            if (a > big || isnan(a))
+                big = isnan(big) ? big : a;
+        }
+        if (!(big >= 1e-300) && !isnan(big))
+            big = 1e-300;
+        scale[i] = 1.0 / sqrt(big);
+    }
+    for (i = 0; i < m; i++)
+        for (j = 0; j < m; j++)
+            out[j * m + i] = (scale[i] * K[i * m + j]) * scale[j];
+}
+
+/* Whether getrf's factor lu (m, m) is fit to solve with, as _Kkt tests it: every entry finite
+ * and min(1, min_i |u_ii|) > 1e-14 max(1, max_i |u_ii|). */
+int pivots_fit(int64_t m, const double *lu)
+{
+    int64_t i;
+    double lo = 1.0, hi = 1.0;
+    for (i = 0; i < m * m; i++)
+        if (!isfinite(lu[i]))
+            return 0;
+    for (i = 0; i < m; i++) {
+        double p = fabs(lu[i * (m + 1)]);
+        lo = p < lo ? p : lo;
+        hi = p > hi ? p : hi;
+    }
+    return !(lo <= 1e-14 * hi);
 }

@@ -62,6 +62,10 @@ def _library():
             lib.band_scatter.restype = None
             lib.rows_scatter.argtypes = [i64, i64, ptr, ptr, ptr, ptr, ptr, ptr]
             lib.rows_scatter.restype = None
+            lib.equilibrate.argtypes = [i64, ptr, ptr, ptr]
+            lib.equilibrate.restype = None
+            lib.pivots_fit.argtypes = [i64, ptr]
+            lib.pivots_fit.restype = i32
         _LIBRARY.append(lib)
     return _LIBRARY[0]
 

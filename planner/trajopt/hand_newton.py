@@ -278,6 +278,9 @@ class Spline:
         # where each interval's entries start in the scatter's (sorted) sources (sparse_band)
         self._interval_starts = np.searchsorted(self._scatter[0], 16 * n * n * np.arange(N + 1))
         self._basis: dict[tuple[float, int], tuple[int, np.ndarray]] = {}  # basis() by (s, order)
+        #: the compiled scatters (band_solve.c; None: NumPy's), and the scatter's index addresses
+        self.lib = compiled_band_solve()
+        self._addresses = tuple(a.ctypes.data for a in self._scatter)
 
     @staticmethod
     def blocks(N: int, end_free: bool) -> np.ndarray:
@@ -346,12 +349,11 @@ class Spline:
         """Return LAPACK's lower band (4n, P n) of the Hessian from interval blocks (N, 4, n, 4, n) in C."""
         n = self.layout.n
         source, destination = self._scatter
-        lib = compiled_band_solve()
-        if lib is not None:  # bincount's sums, in its order, without the gathered copy (band_solve.c)
+        if self.lib is not None:  # bincount's sums, in its order, without the gathered copy (band_solve.c)
             values = np.ascontiguousarray(blocks, dtype=float)
             ab = np.empty((4 * n, self.P * n))
-            lib.band_scatter(ab.size, 0, source.size, source.ctypes.data, destination.ctypes.data, 0,
-                             values.ctypes.data, ab.ctypes.data, 1)  # fmt: skip
+            self.lib.band_scatter(ab.size, 0, source.size, *self._addresses, 0, values.ctypes.data,
+                                  ab.ctypes.data, 1)  # fmt: skip
             return ab
         flat = np.bincount(destination, weights=blocks.ravel()[source], minlength=4 * n * self.P * n)
         return flat.reshape(4 * n, self.P * n)
@@ -368,14 +370,12 @@ class Spline:
         source, destination = self._scatter
         starts, size = self._interval_starts, 16 * n * n
         keys = sorted(blocks)
-        lib = compiled_band_solve()
-        if lib is not None:  # bincount's sums over the intervals in order, as below (band_solve.c)
+        if self.lib is not None:  # bincount's sums over the intervals in order, as below (band_solve.c)
             ab = np.empty((4 * n, self.P * n))
             for i, k in enumerate(keys):
                 values = np.ascontiguousarray(blocks[k], dtype=float)
-                lib.band_scatter(ab.size, int(starts[k]), int(starts[k + 1]), source.ctypes.data,
-                                 destination.ctypes.data, k * size, values.ctypes.data, ab.ctypes.data,
-                                 int(i == 0))  # fmt: skip
+                self.lib.band_scatter(ab.size, int(starts[k]), int(starts[k + 1]), *self._addresses,
+                                      k * size, values.ctypes.data, ab.ctypes.data, int(i == 0))  # fmt: skip
             if not keys:
                 ab[:] = 0.0
             return ab
@@ -999,6 +999,7 @@ class _Problem:
         self._position_values = np.array([self.rows[r][1] for r in self.position_rows]).reshape(-1, 3)
         self._joint_values = np.array([self.rows[r][1] for r in self._joint_rows]).reshape(-1, n)
         self._scatters: dict[bytes, tuple] = {}  # _scatter() by intervals
+        self._kept: list[tuple] = []  # the arrays whose addresses _scatters keeps
         self._free_indices: dict[bytes, dict[int, int]] = {}  # _free_index() by mask
         # the position rows' multipliers in λ (3, M): column m those of the m-th position row
         self._multiplier_index = self.offsets[self.position_rows][None, :] + np.arange(3)[:, None]
@@ -1121,14 +1122,15 @@ class _Problem:
         """Return :meth:`stacked_rows`' Jacobian from :meth:`stacked_values`' ``state``."""
         ks, bs, J_flat, held = state
         sp, n = self.spline, self.n
-        index, used, unique, (jacobian, basis) = self._scatter(ks)
-        lib = compiled_band_solve()
+        index, used, unique, addresses = self._scatter(ks)
+        lib = sp.lib
         if lib is not None:  # the products and sums below, one entry at a time (band_solve.c)
             A = np.empty((self.size + held, sp.P * n))
             b = np.ascontiguousarray(bs, dtype=float)
-            lib.rows_scatter(self.size * sp.P * n, index.size, index.ctypes.data, jacobian.ctypes.data,
-                             basis.ctypes.data, None if J_flat is None else J_flat.ctypes.data,
-                             b.ctypes.data, A.ctypes.data)  # fmt: skip
+            J_address = None if J_flat is None else J_flat.ctypes.data
+            lib.rows_scatter(
+                self.size * sp.P * n, index.size, *addresses, J_address, b.ctypes.data, A.ctypes.data
+            )
         else:
             values = []  # the Jacobian's entries, in the scatter's order
             if J_flat is not None:
@@ -1149,14 +1151,14 @@ class _Problem:
         return A
 
     def _scatter(self, ks: np.ndarray) -> tuple:
-        """Return (index, used, unique, factors): the scatter of the rows' Jacobian (m, P n).
+        """Return (index, used, unique, addresses): the scatter of the rows' Jacobian (m, P n).
 
         ``index``: the flat indices into it of the entries on variables, ``used`` their mask. The
         entries in :meth:`stacked_rows`' order: the position groups' (group, row, a, joint), then
         the joint groups' (group, joint, a) (their D = I: the diagonal alone). ``unique``:
-        no index repeats (else a free end's repeated blocks sum). ``factors``: (jacobian, basis)
-        of each entry on a variable, where its two factors are in the FK's flat Jacobian (−1: a
-        joint row's 1) and in bs (G, 4), for the compiled scatter. Kept by ks.
+        no index repeats (else a free end's repeated blocks sum). ``addresses``: of the index and
+        of each entry's two factors, where they are in the FK's flat Jacobian (−1: a joint row's
+        1) and in bs (G, 4), for the compiled scatter (``rows_scatter``). Kept by ks.
         """
         key = ks.tobytes()
         if key not in self._scatters:
@@ -1193,7 +1195,9 @@ class _Problem:
                 for side in (0, 1)
             )
             index = np.ascontiguousarray(index, dtype=np.int64)
-            self._scatters[key] = index, used, bool(np.unique(index).size == index.size), (jacobian, basis)
+            unique = bool(np.unique(index).size == index.size)
+            self._kept.append((index, jacobian, basis))  # the arrays of the addresses, alive with the problem
+            self._scatters[key] = index, used, unique, tuple(a.ctypes.data for a in self._kept[-1])
         return self._scatters[key]
 
     def _points(self, C: np.ndarray, s: np.ndarray) -> tuple:
@@ -2015,12 +2019,21 @@ class _Kkt:
             solved = both[:, : A.shape[0]], both[:, A.shape[0] :]
         self.X, self.Xs = solved
         K = _schur(A, A_s, H_cs, H_ss, *solved) if schur is None else schur
-        self.scale = 1.0 / np.sqrt(np.maximum(np.abs(K).max(axis=1, initial=0.0), 1e-300))
-        lu, piv, _ = _GETRF(self.scale[:, None] * K * self.scale)  # info > 0: an exact zero pivot, below
+        lib = compiled_band_solve()
+        if lib is not None:  # the same operations in C (band_solve.c: equilibrate, pivots_fit)
+            K = np.ascontiguousarray(K, dtype=float)
+            m = K.shape[0]
+            self.scale, scaled = np.empty(m), np.empty((m, m), order="F")
+            lib.equilibrate(m, K.ctypes.data, self.scale.ctypes.data, scaled.ctypes.data)
+            lu, piv, _ = _GETRF(scaled, overwrite_a=1)  # info > 0: an exact zero pivot, below
+            fit = bool(lib.pivots_fit(m, lu.ctypes.data))
+        else:
+            self.scale = 1.0 / np.sqrt(np.maximum(np.abs(K).max(axis=1, initial=0.0), 1e-300))
+            lu, piv, _ = _GETRF(self.scale[:, None] * K * self.scale)
+            pivots = np.abs(lu.diagonal())
+            fit = not pivots.min(initial=1.0) <= 1e-14 * pivots.max(initial=1.0) and np.isfinite(lu).all()
         self.lu = lu, piv
-        pivots = np.abs(lu.diagonal())
-        tiny = pivots.min(initial=1.0) <= 1e-14 * pivots.max(initial=1.0)
-        if tiny or not np.isfinite(lu).all():
+        if not fit:
             raise LinAlgError("the rows are linearly dependent")
 
     def step(self, r_c, r_s, r_g, *, y=None):
