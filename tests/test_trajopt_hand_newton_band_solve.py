@@ -112,3 +112,31 @@ def test_each_column_is_solved_alone(lib, seed, columns):
     together = bs.band_solve(factor, b, lib=lib)
     for c in range(columns):
         assert np.array_equal(together[:, c], bs.band_solve(factor, b[:, c], lib=lib))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 80), st.integers(0, 30), st.integers(1, 24), st.booleans())
+def test_columns_with_leading_zeros_are_solved_from_their_first_nonzero_row(
+    lib, seed, size, kd, columns, signed
+):
+    """Columns zero down to random rows (some all zero, some −0 there), in random order.
+
+    The kernel's forward pass starts each at its first nonzero row: the NumPy reference's values
+    to the bit, each column's as solved alone, H x = b, and ``pbtrs``'s x to rounding.
+    """
+    rng = np.random.default_rng(seed)
+    kd = min(kd, size - 1)
+    H, ab = _banded(rng, size, kd, 1.0)
+    factor = _PBTRF(ab, lower=1)[0]
+    b = rng.normal(size=(size, columns))
+    for c, first in enumerate(rng.integers(0, size + 1, columns)):
+        b[:first, c] = -0.0 if signed and c % 2 else 0.0
+    x = bs.band_solve(factor, b, lib=lib)
+    assert np.array_equal(x, bs.band_solve_numpy(factor, b))
+    for c in range(columns):
+        assert np.array_equal(x[:, c], bs.band_solve(factor, b[:, c], lib=lib))
+    scale = np.abs(H).max() * np.abs(x).max() + np.abs(b).max()
+    np.testing.assert_allclose(H @ x, b, rtol=0.0, atol=1e-12 * size * max(scale, 1e-300))
+    lapack = _PBTRS(factor, b, lower=1)[0]
+    tolerance = 1e-14 * size * np.linalg.cond(H) * max(np.abs(lapack).max(), 1e-300)
+    np.testing.assert_allclose(x, lapack, rtol=0.0, atol=tolerance)

@@ -9,14 +9,17 @@ run row by row over every column at once (the updates of a row are one vector of
     L y = b:   y_i = b_i / L_ii,  then b_{i+d} −= L_{i+d,i} y_i   (d = 1 … kd, i = 0 … N − 1)
     Lᵀ x = y:  x_i = y_i / L_ii,  then y_{i−d} −= L_{i,i−d} x_i   (d = 1 … kd, i = N − 1 … 0)
 
-in C (``band_solve.c``, built with the package by setup.py, else at first use into the cache
-like the project's other kernels, :func:`planner._native.compile_library`; no fused
-multiply-add). :func:`band_solve_numpy` does
-the same operations in the same order in NumPy (the same values to the bit, ~40 times slower):
-the kernel's reference. Where the kernel is not available (no compiler, ``PLANNER_COMPILE=0``,
-no source), :func:`band_solve` calls ``pbtrs`` itself. The two passes are ``pbtrs``'s
-arithmetic reordered: the same answer to rounding (tests/test_trajopt_hand_newton_band_solve.py:
-the kernel against ``pbtrs`` and H, and against the NumPy bit for bit).
+each column's forward pass from its first nonzero row (above it the quotients and updates are
+zeros: the same values, up to the signs of zero entries, with fewer operations; the step QP's
+columns are the rows' Jacobians, nonzero on a few intervals), in C (``band_solve.c``, built
+with the package by setup.py, else at first use into the cache like the project's other
+kernels, :func:`planner._native.compile_library`; no fused multiply-add).
+:func:`band_solve_numpy` does the same operations in the same order in NumPy (the same
+values to the bit, ~40 times slower): the kernel's reference. Where the kernel is not
+available (no compiler, ``PLANNER_COMPILE=0``, no source), :func:`band_solve` calls
+``pbtrs`` itself. The two passes are ``pbtrs``'s arithmetic reordered: the same answer to
+rounding (tests/test_trajopt_hand_newton_band_solve.py: the kernel against ``pbtrs`` and H,
+and against the NumPy bit for bit).
 """
 
 from __future__ import annotations
@@ -85,10 +88,13 @@ def band_solve_numpy(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
     kd, size = factor.shape[0] - 1, factor.shape[1]
     x = np.array(b, dtype=float, order="C").reshape(size, -1)
+    nonzero = (x != 0.0) | np.isnan(x)
+    first = np.where(nonzero.any(axis=0), nonzero.argmax(axis=0), size)  # each column's first nonzero row
     for i in range(size):
-        x[i] /= factor[0, i]
+        active = first <= i  # the columns' forward pass from their first nonzero row
+        x[i, active] /= factor[0, i]
         length = min(kd, size - 1 - i)
-        x[i + 1 : i + 1 + length] -= factor[1 : 1 + length, i, None] * x[i]
+        x[i + 1 : i + 1 + length, active] -= factor[1 : 1 + length, i, None] * x[i, active]
     for i in range(size - 1, -1, -1):
         x[i] /= factor[0, i]
         length = min(kd, i)

@@ -1000,6 +1000,7 @@ class _Problem:
         self._joint_values = np.array([self.rows[r][1] for r in self._joint_rows]).reshape(-1, n)
         self._scatters: dict[bytes, tuple] = {}  # _scatter() by intervals
         self._kept: list[tuple] = []  # the arrays whose addresses _scatters keeps
+        self._entry_factors: tuple | None = None  # _factors()
         self._free_indices: dict[bytes, dict[int, int]] = {}  # _free_index() by mask
         # the position rows' multipliers in λ (3, M): column m those of the m-th position row
         self._multiplier_index = self.offsets[self.position_rows][None, :] + np.arange(3)[:, None]
@@ -1156,9 +1157,9 @@ class _Problem:
         ``index``: the flat indices into it of the entries on variables, ``used`` their mask. The
         entries in :meth:`stacked_rows`' order: the position groups' (group, row, a, joint), then
         the joint groups' (group, joint, a) (their D = I: the diagonal alone). ``unique``:
-        no index repeats (else a free end's repeated blocks sum). ``addresses``: of the index and
-        of each entry's two factors, where they are in the FK's flat Jacobian (−1: a joint row's
-        1) and in bs (G, 4), for the compiled scatter (``rows_scatter``). Kept by ks.
+        no index repeats (else a free end's repeated blocks sum; None where the kernel assembles:
+        it does not ask). ``addresses``: of the index and of each entry's two factors
+        (:meth:`_factors`), for the compiled scatter (``rows_scatter``). Kept by ks.
         """
         key = ks.tobytes()
         if key not in self._scatters:
@@ -1178,27 +1179,35 @@ class _Problem:
                 parts.append((index, np.broadcast_to(blocks >= 0, index.shape)))
             index = np.concatenate([i.ravel() for i, _ in parts])
             used = np.concatenate([u.ravel() for _, u in parts])
-            index = index[used]
-            # each entry's factors for the kernel: its flat index in the FK's Jacobian (M, n, 3),
-            # column-major as read, or −1 for a joint row's 1; and its basis weight's in bs (G, 4)
-            factors = []
+            index = np.ascontiguousarray(index[used], dtype=np.int64)
+            jacobian, basis = (np.ascontiguousarray(f[used]) for f in self._factors())
+            self._kept.append((index, jacobian, basis))  # the arrays of the addresses, alive with the problem
+            self._scatters[key] = index, used, None, tuple(a.ctypes.data for a in self._kept[-1])
+        index, used, unique, addresses = self._scatters[key]
+        if unique is None and self.spline.lib is None:  # (asked of NumPy's assembly alone)
+            unique = bool(np.unique(index).size == index.size)
+            self._scatters[key] = index, used, unique, addresses
+        return self._scatters[key]
+
+    def _factors(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return each entry's factors for :meth:`_scatter`'s kernel (int64, every entry: kept).
+
+        Its flat index in the FK's Jacobian (M, n, 3), column-major as read, or −1 for a joint
+        row's 1; and its basis weight's in bs (G, 4). The entries in :meth:`_scatter`'s order.
+        """
+        if self._entry_factors is None:
+            n, parts = self.n, []
             if self.position_rows:
                 shape = (len(self.position_rows), 3, 4, n)
                 m, i, a, j = np.meshgrid(*(np.arange(d) for d in shape), indexing="ij")
-                rows = np.array(self.position_rows)[m]
-                factors.append(((m * n + j) * 3 + i, rows * 4 + a))
+                parts.append(((m * n + j) * 3 + i, np.array(self.position_rows)[m] * 4 + a))
             if self._joint_rows:
                 g, _, a = np.meshgrid(*(np.arange(d) for d in (len(self._joint_rows), n, 4)), indexing="ij")
-                factors.append((np.full(g.shape, -1), np.array(self._joint_rows)[g] * 4 + a))
-            jacobian, basis = (
-                np.ascontiguousarray(np.concatenate([f[side].ravel() for f in factors])[used], dtype=np.int64)
-                for side in (0, 1)
+                parts.append((np.full(g.shape, -1), np.array(self._joint_rows)[g] * 4 + a))
+            self._entry_factors = tuple(
+                np.concatenate([part[side].ravel() for part in parts]).astype(np.int64) for side in (0, 1)
             )
-            index = np.ascontiguousarray(index, dtype=np.int64)
-            unique = bool(np.unique(index).size == index.size)
-            self._kept.append((index, jacobian, basis))  # the arrays of the addresses, alive with the problem
-            self._scatters[key] = index, used, unique, tuple(a.ctypes.data for a in self._kept[-1])
-        return self._scatters[key]
+        return self._entry_factors
 
     def _points(self, C: np.ndarray, s: np.ndarray) -> tuple:
         """Return (ks (G,), bs (G, 4), windows (G, 4, n), Q (G, n)) of the row groups at C, s.
