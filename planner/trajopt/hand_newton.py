@@ -278,6 +278,7 @@ class Spline:
         # where each interval's entries start in the scatter's (sorted) sources (sparse_band)
         self._interval_starts = np.searchsorted(self._scatter[0], 16 * n * n * np.arange(N + 1))
         self._basis: dict[tuple[float, int], tuple[int, np.ndarray]] = {}  # basis() by (s, order)
+        self._windows = np.arange(N)[:, None] + np.arange(4)  # pieces()' rows of C per interval
         #: the compiled scatters (band_solve.c; None: NumPy's), and the scatter's index addresses
         self.lib = compiled_band_solve()
         self._addresses = tuple(a.ctypes.data for a in self._scatter)
@@ -310,8 +311,7 @@ class Spline:
 
     def pieces(self, C: np.ndarray) -> np.ndarray:
         """Return Y (N, 4, n): every interval's (q_k, q'_k, q''_k, u_k) (normalized), = B C[k : k + 4]."""
-        N = self.layout.intervals
-        windows = np.stack([C[a : a + N] for a in range(4)], axis=1)  # (N, 4, n)
+        windows = C[self._windows]  # (N, 4, n), C-ordered: np.stack of the 4 shifted slices' layout
         return np.einsum("ab,kbj->kaj", self.B, windows)
 
     def knots(self, C: np.ndarray) -> np.ndarray:
@@ -673,7 +673,10 @@ class _Buffered:
         Hessians of ARMAR, 307 kB, are read once, at once).
         """
         for a, value in zip(self.args, values, strict=True):
-            a[:] = np.ravel(value, order="F")
+            if a.size == 1 and isinstance(value, float):  # (h: no array made of it)
+                a[0] = value
+            else:
+                a[:] = np.ravel(value, order="F")
         self.run()
         return [o.copy() for o in self.out] if copy else self.out
 
@@ -997,6 +1000,7 @@ class _Problem:
             [self.offsets[r] + i for r in self._joint_rows for i in range(n)], dtype=int
         )
         self._position_values = np.array([self.rows[r][1] for r in self.position_rows]).reshape(-1, 3)
+        self._position_groups = np.array(self.position_rows, dtype=int)  # (an index array: no list converted)
         self._joint_values = np.array([self.rows[r][1] for r in self._joint_rows]).reshape(-1, n)
         self._scatters: dict[bytes, tuple] = {}  # _scatter() by intervals
         self._kept: list[tuple] = []  # the arrays whose addresses _scatters keeps
@@ -1108,7 +1112,7 @@ class _Problem:
         g = np.empty(self.size + len(active))
         J = None
         if self.position_rows:
-            P_all, J_all = self.point_jacobian(Q[self.position_rows].T)
+            P_all, J_all = self.point_jacobian(Q[self._position_groups].T)
             g[self._position_index] = (P_all.reshape(-1, 3) - self._position_values).ravel()
             J = J_all  # (M n 3,): (M, n, 3) row-major
         if self._joint_rows:
@@ -1241,7 +1245,7 @@ class _Problem:
         """
         n = self.n
         ks, bs, windows, Q = self._points(C, s)
-        hand = Q[self.position_rows].T
+        hand = Q[self._position_groups].T
         P_all, J_all, H_all = np.zeros(0), np.zeros(0), None
         if self.position_rows and lam is not None:
             ell = lam[self._multiplier_index]  # (3, M)
