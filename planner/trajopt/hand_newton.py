@@ -761,6 +761,7 @@ class _Bounds:
         # rows()'s Jacobians, by (point, joint)
         self._jacobians: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._determined: dict[tuple[tuple, int], bool] = {}  # determined()'s answers, by points
+        self._echelons: dict[tuple, dict[int, dict[int, int]]] = {}  # _spanned()'s echelon forms, by points
         # every point's support on the variable blocks: its first and last nonzero column (−1, −2: none)
         nonzero = self.coefficient_matrix != 0.0
         used = nonzero.any(axis=1)
@@ -918,11 +919,15 @@ class _Bounds:
         ‖c_p − VᵀV c_p‖ ≤ 10⁻¹⁰ ‖c_p‖ answered "no" on a chain of 16 held knots whose rows span
         c_p's columns: their smallest singular value 1.9·10⁻⁷ left a residual of 9.6·10⁻¹¹.)
         """
-        echelon: dict[int, dict[int, int]] = {}
-        for q in held:
-            row = _reduced(self._integer_rows[q], echelon)
-            if row:
-                echelon[min(row)] = row
+        key = tuple(held)
+        echelon = self._echelons.get(key)
+        if echelon is None:  # (kept by the held points: asked again of other points)
+            echelon = {}
+            for q in held:
+                row = _reduced(self._integer_rows[q], echelon)
+                if row:
+                    echelon[min(row)] = row
+            self._echelons[key] = echelon
         return not _reduced(self._integer_rows[p], echelon)
 
     def activate_beyond(self, C: np.ndarray) -> bool:
