@@ -8,26 +8,25 @@
 
 #include <math.h>
 #include <stdint.h>
-#include <stdlib.h>
 
-/* The first row of column c of x (n, r) with a nonzero (or NaN) entry; n where there is none.
+/* The first row of x (n, r), row-major, with a nonzero (or NaN) entry; n where there is none.
  * Above it the forward pass's quotients and updates are zeros (0 / L_ii, x − L·0): left out,
  * the same values (up to the signs of zero entries) with fewer operations. */
-static int first_nonzero(int n, int r, const double *x, int c)
+static int first_nonzero_row(int n, int r, const double *x)
 {
-    int i;
-    for (i = 0; i < n; i++)
-        if (x[(long)i * r + c] != 0.0 || x[(long)i * r + c] != x[(long)i * r + c])
-            return i;
+    long i, end = (long)n * r;
+    for (i = 0; i < end; i++)
+        if (x[i] != 0.0 || x[i] != x[i])
+            return (int)(i / r);
     return n;
 }
 
 /* One column (r = 1): the same operations in the same order, the forward updates one vector
- * over d (the factor's column and x are contiguous there), from the first nonzero row. */
+ * over d (the factor's column and x are contiguous there). */
 static void band_solve_1(int n, int kd, const double *ab, double *restrict x)
 {
     int i, d;
-    for (i = first_nonzero(n, 1, x, 0); i < n; i++) {
+    for (i = first_nonzero_row(n, 1, x); i < n; i++) {
         const double *restrict col = ab + (long)i * (kd + 1);
         int len = n - 1 - i < kd ? n - 1 - i : kd;
         double xi = x[i] / col[0];
@@ -44,30 +43,30 @@ static void band_solve_1(int n, int kd, const double *ab, double *restrict x)
     }
 }
 
-/* Both passes over the columns of y (n, r), row-major; the forward pass at row i over the
- * columns 0 … active(i) − 1 alone (the columns sorted by their first nonzero row: the others
- * are zero down to row i). first NULL: every column from row 0 (the same values). */
-static void band_solve_rows(int n, int kd, const double *ab, int r, double *y, const int *first)
+void band_solve(int n, int kd, const double *ab, int r, double *x)
 {
-    int i, d, c, active = first == NULL ? r : 0;
-    for (i = 0; i < n; i++) { /* L y = x: y_i = x_i / L_ii, then x_{i+d} -= L_{i+d,i} y_i */
+    int i, d, c;
+    if (r == 1) {
+        band_solve_1(n, kd, ab, x);
+        return;
+    }
+    /* L y = x: y_i = x_i / L_ii, then x_{i+d} -= L_{i+d,i} y_i, from the first nonzero row */
+    for (i = first_nonzero_row(n, r, x); i < n; i++) {
         const double *col = ab + (long)i * (kd + 1);
-        double *restrict xi = y + (long)i * r; /* rows i and i + d, d ≥ 1: apart */
+        double *restrict xi = x + (long)i * r; /* rows i and i + d, d ≥ 1: apart */
         int len = n - 1 - i < kd ? n - 1 - i : kd;
         double pivot = col[0];
-        while (active < r && first[active] <= i) /* first != NULL here */
-            active++;
-        for (c = 0; c < active; c++)
+        for (c = 0; c < r; c++)
             xi[c] /= pivot;
         for (d = 1; d <= len; d++) {
             double l = col[d];
             double *restrict xd = xi + (long)d * r;
-            for (c = 0; c < active; c++)
+            for (c = 0; c < r; c++)
                 xd[c] -= l * xi[c];
         }
     }
     for (i = n - 1; i >= 0; i--) { /* Lᵀ z = y: z_i = y_i / L_ii, then y_{i-d} -= L_{i,i-d} z_i */
-        double *restrict xi = y + (long)i * r;
+        double *restrict xi = x + (long)i * r;
         int len = i < kd ? i : kd;
         double pivot = ab[(long)i * (kd + 1)];
         for (c = 0; c < r; c++)
@@ -79,49 +78,6 @@ static void band_solve_rows(int n, int kd, const double *ab, int r, double *y, c
                 xd[c] -= l * xi[c];
         }
     }
-}
-
-void band_solve(int n, int kd, const double *ab, int r, double *x)
-{
-    int i, c, k, sorted = 1;
-    int *first, *order;
-    double *y;
-    if (r == 1) {
-        band_solve_1(n, kd, ab, x);
-        return;
-    }
-    first = malloc(sizeof(int) * 2 * (size_t)r);
-    if (first == NULL) { /* no room to sort: every column from row 0 */
-        band_solve_rows(n, kd, ab, r, x, NULL);
-        return;
-    }
-    order = first + r;
-    for (c = 0; c < r; c++) { /* the columns by their first nonzero row (insertion, stable) */
-        int f = first_nonzero(n, r, x, c);
-        for (k = c; k > 0 && first[k - 1] > f; k--) {
-            first[k] = first[k - 1];
-            order[k] = order[k - 1];
-        }
-        first[k] = f;
-        order[k] = c;
-        sorted = sorted && k == c;
-    }
-    y = sorted ? NULL : malloc(sizeof(double) * (size_t)n * (size_t)r);
-    if (sorted) { /* in place */
-        band_solve_rows(n, kd, ab, r, x, first);
-    } else if (y == NULL) {
-        band_solve_rows(n, kd, ab, r, x, NULL);
-    } else {
-        for (i = 0; i < n; i++)
-            for (k = 0; k < r; k++)
-                y[(long)i * r + k] = x[(long)i * r + order[k]];
-        band_solve_rows(n, kd, ab, r, y, first);
-        for (i = 0; i < n; i++)
-            for (k = 0; k < r; k++)
-                x[(long)i * r + order[k]] = y[(long)i * r + k];
-    }
-    free(first);
-    free(y);
 }
 
 /* The Hessian's lower band from interval blocks (planner.trajopt.hand_newton.Spline.band): out

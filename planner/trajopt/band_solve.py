@@ -9,9 +9,10 @@ run row by row over every column at once (the updates of a row are one vector of
     L y = b:   y_i = b_i / L_ii,  then b_{i+d} −= L_{i+d,i} y_i   (d = 1 … kd, i = 0 … N − 1)
     Lᵀ x = y:  x_i = y_i / L_ii,  then y_{i−d} −= L_{i,i−d} x_i   (d = 1 … kd, i = N − 1 … 0)
 
-each column's forward pass from its first nonzero row (above it the quotients and updates are
-zeros: the same values, up to the signs of zero entries, with fewer operations; the step QP's
-columns are the rows' Jacobians, nonzero on a few intervals), in C (``band_solve.c``, built
+the forward pass from the first row with a nonzero entry (above it the quotients and updates
+are zeros: the same values, up to the signs of zero entries, with fewer operations; the step
+QP's columns are the rows' Jacobians, nonzero on a few intervals, and one of them alone, a
+bound's row, on one), in C (``band_solve.c``, built
 with the package by setup.py, else at first use into the cache like the project's other
 kernels, :func:`planner._native.compile_library`; no fused multiply-add).
 :func:`band_solve_numpy` does the same operations in the same order in NumPy (the same
@@ -88,13 +89,12 @@ def band_solve_numpy(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
     kd, size = factor.shape[0] - 1, factor.shape[1]
     x = np.array(b, dtype=float, order="C").reshape(size, -1)
-    nonzero = (x != 0.0) | np.isnan(x)
-    first = np.where(nonzero.any(axis=0), nonzero.argmax(axis=0), size)  # each column's first nonzero row
-    for i in range(size):
-        active = first <= i  # the columns' forward pass from their first nonzero row
-        x[i, active] /= factor[0, i]
+    nonzero = ((x != 0.0) | np.isnan(x)).any(axis=1)
+    first = int(nonzero.argmax()) if nonzero.any() else size  # the first row with a nonzero entry
+    for i in range(first, size):
+        x[i] /= factor[0, i]
         length = min(kd, size - 1 - i)
-        x[i + 1 : i + 1 + length, active] -= factor[1 : 1 + length, i, None] * x[i, active]
+        x[i + 1 : i + 1 + length] -= factor[1 : 1 + length, i, None] * x[i]
     for i in range(size - 1, -1, -1):
         x[i] /= factor[0, i]
         length = min(kd, i)
