@@ -9,14 +9,18 @@ run row by row over every column at once (the updates of a row are one vector of
     L y = b:   y_i = b_i / L_ii,  then b_{i+d} −= L_{i+d,i} y_i   (d = 1 … kd, i = 0 … N − 1)
     Lᵀ x = y:  x_i = y_i / L_ii,  then y_{i−d} −= L_{i,i−d} x_i   (d = 1 … kd, i = N − 1 … 0)
 
-in C (``band_solve.c``, built with the package by setup.py, else at first use into the cache
-like the project's other kernels, :func:`planner._native.compile_library`; no fused
-multiply-add). :func:`band_solve_numpy` does
-the same operations in the same order in NumPy (the same values to the bit, ~40 times slower):
-the kernel's reference. Where the kernel is not available (no compiler, ``PLANNER_COMPILE=0``,
-no source), :func:`band_solve` calls ``pbtrs`` itself. The two passes are ``pbtrs``'s
-arithmetic reordered: the same answer to rounding (tests/test_trajopt_hand_newton_band_solve.py:
-the kernel against ``pbtrs`` and H, and against the NumPy bit for bit).
+the forward pass from the first row with a nonzero entry (above it the quotients and updates
+are zeros: the same values, up to the signs of zero entries, with fewer operations; the step
+QP's columns are the rows' Jacobians, nonzero on a few intervals, and one of them alone, a
+bound's row, on one), in C (``band_solve.c``, built
+with the package by setup.py, else at first use into the cache like the project's other
+kernels, :func:`planner._native.compile_library`; no fused multiply-add).
+:func:`band_solve_numpy` does the same operations in the same order in NumPy (the same
+values to the bit, ~40 times slower): the kernel's reference. Where the kernel is not
+available (no compiler, ``PLANNER_COMPILE=0``, no source), :func:`band_solve` calls
+``pbtrs`` itself. The two passes are ``pbtrs``'s arithmetic reordered: the same answer to
+rounding (tests/test_trajopt_hand_newton_band_solve.py: the kernel against ``pbtrs`` and H,
+and against the NumPy bit for bit).
 """
 
 from __future__ import annotations
@@ -57,6 +61,15 @@ def _library():
             i32, ptr = ctypes.c_int, ctypes.c_void_p
             lib.band_solve.argtypes = [i32, i32, ptr, i32, ptr]
             lib.band_solve.restype = None
+            i64 = ctypes.c_int64
+            lib.band_scatter.argtypes = [i64, i64, i64, ptr, ptr, i64, ptr, ptr, i32]
+            lib.band_scatter.restype = None
+            lib.rows_scatter.argtypes = [i64, i64, ptr, ptr, ptr, ptr, ptr, ptr]
+            lib.rows_scatter.restype = None
+            lib.equilibrate.argtypes = [i64, ptr, ptr, ptr]
+            lib.equilibrate.restype = None
+            lib.pivots_fit.argtypes = [i64, ptr]
+            lib.pivots_fit.restype = i32
         _LIBRARY.append(lib)
     return _LIBRARY[0]
 
@@ -76,7 +89,9 @@ def band_solve_numpy(factor: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
     kd, size = factor.shape[0] - 1, factor.shape[1]
     x = np.array(b, dtype=float, order="C").reshape(size, -1)
-    for i in range(size):
+    nonzero = ((x != 0.0) | np.isnan(x)).any(axis=1)
+    first = int(nonzero.argmax()) if nonzero.any() else size  # the first row with a nonzero entry
+    for i in range(first, size):
         x[i] /= factor[0, i]
         length = min(kd, size - 1 - i)
         x[i + 1 : i + 1 + length] -= factor[1 : 1 + length, i, None] * x[i]

@@ -278,6 +278,10 @@ class Spline:
         # where each interval's entries start in the scatter's (sorted) sources (sparse_band)
         self._interval_starts = np.searchsorted(self._scatter[0], 16 * n * n * np.arange(N + 1))
         self._basis: dict[tuple[float, int], tuple[int, np.ndarray]] = {}  # basis() by (s, order)
+        self._windows = np.arange(N)[:, None] + np.arange(4)  # pieces()' rows of C per interval
+        #: the compiled scatters (band_solve.c; None: NumPy's), and the scatter's index addresses
+        self.lib = compiled_band_solve()
+        self._addresses = tuple(a.ctypes.data for a in self._scatter)
 
     @staticmethod
     def blocks(N: int, end_free: bool) -> np.ndarray:
@@ -307,8 +311,7 @@ class Spline:
 
     def pieces(self, C: np.ndarray) -> np.ndarray:
         """Return Y (N, 4, n): every interval's (q_k, q'_k, q''_k, u_k) (normalized), = B C[k : k + 4]."""
-        N = self.layout.intervals
-        windows = np.stack([C[a : a + N] for a in range(4)], axis=1)  # (N, 4, n)
+        windows = C[self._windows]  # (N, 4, n), C-ordered: np.stack of the 4 shifted slices' layout
         return np.einsum("ab,kbj->kaj", self.B, windows)
 
     def knots(self, C: np.ndarray) -> np.ndarray:
@@ -346,8 +349,14 @@ class Spline:
         """Return LAPACK's lower band (4n, P n) of the Hessian from interval blocks (N, 4, n, 4, n) in C."""
         n = self.layout.n
         source, destination = self._scatter
-        ab = np.bincount(destination, weights=blocks.ravel()[source], minlength=4 * n * self.P * n)
-        return ab.reshape(4 * n, self.P * n)
+        if self.lib is not None:  # bincount's sums, in its order, without the gathered copy (band_solve.c)
+            values = np.ascontiguousarray(blocks, dtype=float)
+            ab = np.empty((4 * n, self.P * n))
+            self.lib.band_scatter(ab.size, 0, source.size, *self._addresses, 0, values.ctypes.data,
+                                  ab.ctypes.data, 1)  # fmt: skip
+            return ab
+        flat = np.bincount(destination, weights=blocks.ravel()[source], minlength=4 * n * self.P * n)
+        return flat.reshape(4 * n, self.P * n)
 
     def sparse_band(self, blocks: dict[int, np.ndarray]) -> np.ndarray:
         """Return :meth:`band` of interval blocks zero but on the intervals ``blocks`` {k: (4, n, 4, n)}.
@@ -361,13 +370,22 @@ class Spline:
         source, destination = self._scatter
         starts, size = self._interval_starts, 16 * n * n
         keys = sorted(blocks)
+        if self.lib is not None:  # bincount's sums over the intervals in order, as below (band_solve.c)
+            ab = np.empty((4 * n, self.P * n))
+            for i, k in enumerate(keys):
+                values = np.ascontiguousarray(blocks[k], dtype=float)
+                self.lib.band_scatter(ab.size, int(starts[k]), int(starts[k + 1]), *self._addresses,
+                                      k * size, values.ctypes.data, ab.ctypes.data, int(i == 0))  # fmt: skip
+            if not keys:
+                ab[:] = 0.0
+            return ab
         parts = [slice(starts[k], starts[k + 1]) for k in keys]
         weights = np.concatenate(
             [blocks[k].ravel()[source[part] - k * size] for k, part in zip(keys, parts, strict=True)]
         )
         index = np.concatenate([destination[part] for part in parts])
-        ab = np.bincount(index, weights=weights, minlength=4 * n * self.P * n)
-        return ab.reshape(4 * n, self.P * n)
+        flat = np.bincount(index, weights=weights, minlength=4 * n * self.P * n)
+        return flat.reshape(4 * n, self.P * n)
 
     def gather(self, window: np.ndarray, k: int, *, out: np.ndarray | None = None) -> np.ndarray:
         """Return the rows' Jacobian (r, P n) in the variables of a Jacobian (r, 4, n) in C[k : k + 4].
@@ -655,7 +673,10 @@ class _Buffered:
         Hessians of ARMAR, 307 kB, are read once, at once).
         """
         for a, value in zip(self.args, values, strict=True):
-            a[:] = np.ravel(value, order="F")
+            if a.size == 1 and isinstance(value, float):  # (h: no array made of it)
+                a[0] = value
+            else:
+                a[:] = np.ravel(value, order="F")
         self.run()
         return [o.copy() for o in self.out] if copy else self.out
 
@@ -740,6 +761,7 @@ class _Bounds:
         # rows()'s Jacobians, by (point, joint)
         self._jacobians: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._determined: dict[tuple[tuple, int], bool] = {}  # determined()'s answers, by points
+        self._echelons: dict[tuple, dict[int, dict[int, int]]] = {}  # _spanned()'s echelon forms, by points
         # every point's support on the variable blocks: its first and last nonzero column (−1, −2: none)
         nonzero = self.coefficient_matrix != 0.0
         used = nonzero.any(axis=1)
@@ -897,11 +919,15 @@ class _Bounds:
         ‖c_p − VᵀV c_p‖ ≤ 10⁻¹⁰ ‖c_p‖ answered "no" on a chain of 16 held knots whose rows span
         c_p's columns: their smallest singular value 1.9·10⁻⁷ left a residual of 9.6·10⁻¹¹.)
         """
-        echelon: dict[int, dict[int, int]] = {}
-        for q in held:
-            row = _reduced(self._integer_rows[q], echelon)
-            if row:
-                echelon[min(row)] = row
+        key = tuple(held)
+        echelon = self._echelons.get(key)
+        if echelon is None:  # (kept by the held points: asked again of other points)
+            echelon = {}
+            for q in held:
+                row = _reduced(self._integer_rows[q], echelon)
+                if row:
+                    echelon[min(row)] = row
+            self._echelons[key] = echelon
         return not _reduced(self._integer_rows[p], echelon)
 
     def activate_beyond(self, C: np.ndarray) -> bool:
@@ -979,8 +1005,11 @@ class _Problem:
             [self.offsets[r] + i for r in self._joint_rows for i in range(n)], dtype=int
         )
         self._position_values = np.array([self.rows[r][1] for r in self.position_rows]).reshape(-1, 3)
+        self._position_groups = np.array(self.position_rows, dtype=int)  # (an index array: no list converted)
         self._joint_values = np.array([self.rows[r][1] for r in self._joint_rows]).reshape(-1, n)
-        self._scatters: dict[bytes, tuple[np.ndarray, np.ndarray, bool]] = {}  # _scatter() by intervals
+        self._scatters: dict[bytes, tuple] = {}  # _scatter() by intervals
+        self._kept: list[tuple] = []  # the arrays whose addresses _scatters keeps
+        self._entry_factors: tuple | None = None  # _factors()
         self._free_indices: dict[bytes, dict[int, int]] = {}  # _free_index() by mask
         # the position rows' multipliers in λ (3, M): column m those of the m-th position row
         self._multiplier_index = self.offsets[self.position_rows][None, :] + np.arange(3)[:, None]
@@ -1083,15 +1112,14 @@ class _Problem:
         Apart: the line search's last projection at a trial point (converged, or abandoned)
         uses the values alone (1 of its ~5 calls per trial point).
         """
-        n = self.n
         active = [] if self.bounds is None else self.bounds.active
         ks, bs, _, Q = self._points(C, s)
         g = np.empty(self.size + len(active))
         J = None
         if self.position_rows:
-            P_all, J_all = self.point_jacobian(Q[self.position_rows].T)
+            P_all, J_all = self.point_jacobian(Q[self._position_groups].T)
             g[self._position_index] = (P_all.reshape(-1, 3) - self._position_values).ravel()
-            J = J_all.reshape(-1, n, 3).transpose(0, 2, 1)  # (M, 3, n)
+            J = J_all  # (M n 3,): (M, n, 3) row-major
         if self._joint_rows:
             g[self._joint_index] = (Q[self._joint_rows] - self._joint_values).ravel()
         if active:
@@ -1102,32 +1130,45 @@ class _Problem:
 
     def stacked_jacobian(self, state: tuple) -> np.ndarray:
         """Return :meth:`stacked_rows`' Jacobian from :meth:`stacked_values`' ``state``."""
-        ks, bs, J, held = state
+        ks, bs, J_flat, held = state
         sp, n = self.spline, self.n
-        values = []  # the Jacobian's entries, in the scatter's order
-        if J is not None:
-            values.append((J[:, :, None, :] * bs[self.position_rows][:, None, :, None]).ravel())
-        if self._joint_rows:
-            values.append(np.repeat(bs[self._joint_rows][:, None, :], n, axis=1).ravel())
-        index, used, unique = self._scatter(ks)
-        weights = (values[0] if len(values) == 1 else np.concatenate(values))[used]
-        A = np.zeros((self.size + held, sp.P * n))
-        flat = A[: self.size].reshape(-1)  # a view
-        if unique:  # bincount's sums of one term: 0 + w (−0 made +0, else w)
-            flat[index] = weights + 0.0
-        else:  # repeated blocks (a free end): in order from 0, as bincount sums them
-            np.add.at(flat, index, weights)
+        index, used, unique, addresses = self._scatter(ks)
+        lib = sp.lib
+        if lib is not None:  # the products and sums below, one entry at a time (band_solve.c)
+            A = np.empty((self.size + held, sp.P * n))
+            b = np.ascontiguousarray(bs, dtype=float)
+            J_address = None if J_flat is None else J_flat.ctypes.data
+            lib.rows_scatter(
+                self.size * sp.P * n, index.size, *addresses, J_address, b.ctypes.data, A.ctypes.data
+            )
+        else:
+            values = []  # the Jacobian's entries, in the scatter's order
+            if J_flat is not None:
+                J = J_flat.reshape(-1, n, 3).transpose(0, 2, 1)  # (M, 3, n)
+                values.append((J[:, :, None, :] * bs[self.position_rows][:, None, :, None]).ravel())
+            if self._joint_rows:
+                values.append(np.repeat(bs[self._joint_rows][:, None, :], n, axis=1).ravel())
+            weights = (values[0] if len(values) == 1 else np.concatenate(values))[used]
+            A = np.zeros((self.size + held, sp.P * n))
+            flat = A[: self.size].reshape(-1)  # a view
+            if unique:  # bincount's sums of one term: 0 + w (−0 made +0, else w)
+                flat[index] = weights + 0.0
+            else:  # repeated blocks (a free end): in order from 0, as bincount sums them
+                np.add.at(flat, index, weights)
         if held:
             assert self.bounds is not None and len(self.bounds.active) == held  # the values' set
             A[self.size :] = self.bounds.jacobian_rows()
         return A
 
-    def _scatter(self, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-        """Return (flat indices into the rows' Jacobian (m, P n), mask of the entries on variables, unique).
+    def _scatter(self, ks: np.ndarray) -> tuple:
+        """Return (index, used, unique, addresses): the scatter of the rows' Jacobian (m, P n).
 
-        The entries in :meth:`stacked_rows`' order: the position groups' (group, row, a, joint),
-        then the joint groups' (group, joint, a) (their D = I: the diagonal alone). ``unique``:
-        no index repeats (else a free end's repeated blocks sum). Kept by ks.
+        ``index``: the flat indices into it of the entries on variables, ``used`` their mask. The
+        entries in :meth:`stacked_rows`' order: the position groups' (group, row, a, joint), then
+        the joint groups' (group, joint, a) (their D = I: the diagonal alone). ``unique``:
+        no index repeats (else a free end's repeated blocks sum; None where the kernel assembles:
+        it does not ask). ``addresses``: of the index and of each entry's two factors
+        (:meth:`_factors`), for the compiled scatter (``rows_scatter``). Kept by ks.
         """
         key = ks.tobytes()
         if key not in self._scatters:
@@ -1147,9 +1188,35 @@ class _Problem:
                 parts.append((index, np.broadcast_to(blocks >= 0, index.shape)))
             index = np.concatenate([i.ravel() for i, _ in parts])
             used = np.concatenate([u.ravel() for _, u in parts])
-            index = index[used]
-            self._scatters[key] = index, used, bool(np.unique(index).size == index.size)
+            index = np.ascontiguousarray(index[used], dtype=np.int64)
+            jacobian, basis = (np.ascontiguousarray(f[used]) for f in self._factors())
+            self._kept.append((index, jacobian, basis))  # the arrays of the addresses, alive with the problem
+            self._scatters[key] = index, used, None, tuple(a.ctypes.data for a in self._kept[-1])
+        index, used, unique, addresses = self._scatters[key]
+        if unique is None and self.spline.lib is None:  # (asked of NumPy's assembly alone)
+            unique = bool(np.unique(index).size == index.size)
+            self._scatters[key] = index, used, unique, addresses
         return self._scatters[key]
+
+    def _factors(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return each entry's factors for :meth:`_scatter`'s kernel (int64, every entry: kept).
+
+        Its flat index in the FK's Jacobian (M, n, 3), column-major as read, or −1 for a joint
+        row's 1; and its basis weight's in bs (G, 4). The entries in :meth:`_scatter`'s order.
+        """
+        if self._entry_factors is None:
+            n, parts = self.n, []
+            if self.position_rows:
+                shape = (len(self.position_rows), 3, 4, n)
+                m, i, a, j = np.meshgrid(*(np.arange(d) for d in shape), indexing="ij")
+                parts.append(((m * n + j) * 3 + i, np.array(self.position_rows)[m] * 4 + a))
+            if self._joint_rows:
+                g, _, a = np.meshgrid(*(np.arange(d) for d in (len(self._joint_rows), n, 4)), indexing="ij")
+                parts.append((np.full(g.shape, -1), np.array(self._joint_rows)[g] * 4 + a))
+            self._entry_factors = tuple(
+                np.concatenate([part[side].ravel() for part in parts]).astype(np.int64) for side in (0, 1)
+            )
+        return self._entry_factors
 
     def _points(self, C: np.ndarray, s: np.ndarray) -> tuple:
         """Return (ks (G,), bs (G, 4), windows (G, 4, n), Q (G, n)) of the row groups at C, s.
@@ -1183,7 +1250,7 @@ class _Problem:
         """
         n = self.n
         ks, bs, windows, Q = self._points(C, s)
-        hand = Q[self.position_rows].T
+        hand = Q[self._position_groups].T
         P_all, J_all, H_all = np.zeros(0), np.zeros(0), None
         if self.position_rows and lam is not None:
             ell = lam[self._multiplier_index]  # (3, M)
@@ -1203,8 +1270,7 @@ class _Problem:
             else:
                 g, D = Q[r] - value, self.eye
             out.append((int(ks[r]), bs[r], windows[r], g, D, Hp))
-        J = J_all.reshape(-1, n, 3).transpose(0, 2, 1) if self.position_rows else None  # (M, 3, n)
-        return out, (ks, bs, J, 0)
+        return out, (ks, bs, J_all if self.position_rows else None, 0)
 
     def _free_index(self, free) -> dict[int, int]:
         """Return {via index: its column among the free times} of the mask ``free`` (m,) (kept by mask)."""
@@ -1971,12 +2037,21 @@ class _Kkt:
             solved = both[:, : A.shape[0]], both[:, A.shape[0] :]
         self.X, self.Xs = solved
         K = _schur(A, A_s, H_cs, H_ss, *solved) if schur is None else schur
-        self.scale = 1.0 / np.sqrt(np.maximum(np.abs(K).max(axis=1, initial=0.0), 1e-300))
-        lu, piv, _ = _GETRF(self.scale[:, None] * K * self.scale)  # info > 0: an exact zero pivot, below
+        lib = compiled_band_solve()
+        if lib is not None:  # the same operations in C (band_solve.c: equilibrate, pivots_fit)
+            K = np.ascontiguousarray(K, dtype=float)
+            m = K.shape[0]
+            self.scale, scaled = np.empty(m), np.empty((m, m), order="F")
+            lib.equilibrate(m, K.ctypes.data, self.scale.ctypes.data, scaled.ctypes.data)
+            lu, piv, _ = _GETRF(scaled, overwrite_a=1)  # info > 0: an exact zero pivot, below
+            fit = bool(lib.pivots_fit(m, lu.ctypes.data))
+        else:
+            self.scale = 1.0 / np.sqrt(np.maximum(np.abs(K).max(axis=1, initial=0.0), 1e-300))
+            lu, piv, _ = _GETRF(self.scale[:, None] * K * self.scale)
+            pivots = np.abs(lu.diagonal())
+            fit = not pivots.min(initial=1.0) <= 1e-14 * pivots.max(initial=1.0) and np.isfinite(lu).all()
         self.lu = lu, piv
-        pivots = np.abs(lu.diagonal())
-        tiny = pivots.min(initial=1.0) <= 1e-14 * pivots.max(initial=1.0)
-        if tiny or not np.isfinite(lu).all():
+        if not fit:
             raise LinAlgError("the rows are linearly dependent")
 
     def step(self, r_c, r_s, r_g, *, y=None):
