@@ -252,7 +252,8 @@ def test_every_point_time_read_back_is_within_the_trajectory(whole_ns, fraction,
 
     It was the duration rounded to the nearest nanosecond (up to 0.5 ns past the end, so that
     ``traj.at`` refused the time read back from the message); each point's stamp, read back,
-    is a time of the trajectory and its state the trajectory's there (the last: its end).
+    is a time of the trajectory and its state the trajectory's there (the last: its end when
+    the duration is a whole number of nanoseconds).
     """
     duration = (whole_ns + fraction) / NS
     t = np.linspace(0.0, duration, 5)
@@ -261,8 +262,9 @@ def test_every_point_time_read_back_is_within_the_trajectory(whole_ns, fraction,
     times = _message_times(message) / NS
     assert times[-1] <= duration and times[-1] > duration - 2e-9
     q = traj.at(times)[0]  # raises if a time is past the end
-    np.testing.assert_allclose(np.array([p["positions"] for p in message["points"]])[:-1], q[:-1], atol=1e-12)
-    np.testing.assert_allclose(message["points"][-1]["positions"], traj.q[-1], atol=0)
+    np.testing.assert_allclose(np.array([p["positions"] for p in message["points"]]), q, atol=1e-12)
+    if fraction == 0.0:
+        np.testing.assert_allclose(message["points"][-1]["positions"], traj.q[-1], atol=0)
 
 
 def test_two_cubics_take_two_segments_ending_on_their_break():
@@ -353,7 +355,44 @@ def test_times_are_integer_nanoseconds_normalized_and_consistent():
         if rate is not None:
             assert ns[:-1].tolist() == [round(k * NS / rate) for k in range(len(ns) - 1)]
         np.testing.assert_array_equal(message["points"][0]["positions"], traj.at(5.0)[0])
-        np.testing.assert_array_equal(message["points"][-1]["positions"], traj.q[-1])
+        # the end is 0.4 ns after the last point, which takes the motion there, not the end state
+        np.testing.assert_array_equal(message["points"][-1]["positions"], traj.at(6.0)[0])
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.floats(10.0, 40.0),
+    st.floats(-2.0, 2.0),
+    st.integers(100_000_000, 1_200_000_000),
+    st.floats(0.01, 0.99),
+    st.sampled_from([None, 1000.0, 250.0]),
+)
+def test_a_motion_not_at_rest_at_an_end_off_the_ns_grid_exports_at_tol_1e8(
+    speed, bend, whole_ns, fraction, rate
+):
+    """An end at 10–40 rad/s, the duration between two nanoseconds: within tol = 1e-8 rad.
+
+    The last point sits at the duration floored to the nanosecond; it carried the end state, ~|q̇| ·
+    (≤ 1 ns) off the motion there (3·10⁻⁸ rad at 30 rad/s), so tol = 1e-8 raised NotConverged and
+    a rate's proven deviation was that offset. Its state is now the motion's at its own time:
+    checked against the quintic written here in its Hermite basis, at 20 kHz and every point time.
+    """
+    duration = (whole_ns + fraction) / NS
+    t = np.linspace(0.0, duration, 9)
+    traj = pl.Trajectory(t, np.column_stack([speed * t, bend * t**2 + np.sin(t)]))
+    assert abs(traj.at(np.array([duration]))[1][0, 0]) > 9.9  # not at rest at the end
+    chosen = export.points(traj, rate=rate, tol=1e-8)
+    message = export.joint_trajectory(traj, rate=rate, tol=1e-8)
+    times = _message_times(message)
+    assert times[-1] == math.floor(duration * NS)
+    last = traj.at(np.array([times[-1] / NS]))[0][0]
+    np.testing.assert_array_equal(message["points"][-1]["positions"], last)
+    err = _resampled_error(message, traj, rate=20_000.0 if rate is None else 4_000.0)
+    assert err <= chosen.max_deviation * (1 + 1e-9) + 1e-13  # the sampled check's own rounding
+    if rate is None:
+        assert chosen.max_deviation <= 1e-8
+    else:  # samples of the motion itself: only the spline's own rounding-level deviation
+        assert chosen.max_deviation <= 1e-8 and chosen.deviation[-1].max() < 1e-12
 
 
 def test_a_last_segment_of_nanoseconds_is_proven_without_overflow():

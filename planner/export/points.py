@@ -2,9 +2,12 @@
 
 A ROS 2 ``builtin_interfaces/Duration`` counts integer nanoseconds, so every point time is
 chosen as an integer number of nanoseconds n_k after the trajectory's first sample t_0, and
-the point's state is the trajectory's own at t_0 + n_k · 10⁻⁹ s (:meth:`planner.Trajectory.at`;
-the last point, at the duration rounded down to the nanosecond, takes the state at the end: every
-point time is within the trajectory, so ``traj.at`` takes each read back).
+the point's state is the trajectory's own at t_0 + n_k · 10⁻⁹ s (:meth:`planner.Trajectory.at`).
+The last point is at the duration rounded down to the nanosecond: every point time is within the
+trajectory, so ``traj.at`` takes each read back. When the duration is a whole number of
+nanoseconds (to its float rounding) that is the end, and the point takes the end state bit for
+bit; otherwise the point takes the motion's state at its own time, up to 1 ns before the end
+(the end state there would be |q̇| · 1 ns off the motion the quintic is proven against).
 
 * **as few points as needed** (``rate`` None): from each point, the next is put as late as
   the quintic between them (:mod:`planner.export.quintic`) stays within ``tol`` of the
@@ -78,8 +81,9 @@ class QuinticPoints:
     ns : ndarray (K,) of int64
         Point times [ns] after the trajectory's first sample, increasing, from 0.
     t : ndarray (K,)
-        The trajectory times they stand for [s]: t_0 + ns · 10⁻⁹, and for the last point (at
-        the duration rounded down to the nanosecond) the trajectory's end t_{N−1} itself.
+        The trajectory times they stand for [s]: t_0 + ns · 10⁻⁹ (≤ t_{N−1}); for the last point
+        (at the duration rounded down to the nanosecond), the end t_{N−1} itself when the
+        duration is a whole number of nanoseconds.
     q, qd, qdd : ndarray (K, n)
         The trajectory's state there [rad, rad/s, rad/s²] (:meth:`planner.Trajectory.at`).
     deviation : ndarray (K − 1, n)
@@ -132,16 +136,21 @@ class _Motion:
         self.traj, self.p = traj, traj.polynomial
         self.t0 = float(traj.t[0])
         self.end_ns = int(math.floor(traj.duration * _NS))  # ≤ the duration: t_0 + ns 10⁻⁹ within it
+        # the duration on the ns grid (to its float rounding): the last point is the end itself;
+        # else it is the motion at t_0 + end_ns · 10⁻⁹, up to 1 ns before the end (the end state
+        # there would put the quintic |q̇| · (1 ns) off the motion: 3·10⁻⁸ rad at 30 rad/s)
+        self.at_end = float(self.end_ns) == traj.duration * _NS
         self.tol = self.theta = 0.0  # [rad] the fewest points' tol, and tol − _MARGIN (set by _fewest)
         self.break_ns = np.rint((self.p.breaks - self.t0) * _NS).astype(np.int64)  # p's breaks [ns]
         p = self.p  # the Taylor coefficients of each piece at its left break (S, n, d + 1)
         self.left = np.moveaxis(taylor_at(p.taylor, (p.breaks[:-1] - p.origins)[:, None], p.degree), 0, -1)
 
     def times(self, ns: np.ndarray) -> np.ndarray:
-        """Return t_0 + ns · 10⁻⁹ [s], clipped to the trajectory's end, and the end itself for its ns."""
+        """Return t_0 + ns · 10⁻⁹ [s], clipped to the end (the end itself for end_ns on the grid)."""
         ns = np.asarray(ns)
         end = float(self.traj.t[-1])
-        return np.where(ns == self.end_ns, end, np.minimum(self.t0 + ns.astype(float) / _NS, end))
+        snap = (ns == self.end_ns) & self.at_end
+        return np.where(snap, end, np.minimum(self.t0 + ns.astype(float) / _NS, end))
 
     def evaluate(self, t: np.ndarray, orders: int) -> np.ndarray:
         """Return p^{(ν)}(t) for ν = 0 … orders − 1: (orders, M, n), t (M,) within p's breaks."""
