@@ -15,7 +15,7 @@ phases (:mod:`planner.ik.numeric_lm`, compiled C with a NumPy reference):
    clipped into the limits, then, only when that start fails, from random in-limit
    configurations (seeded), and only when all fail, the same starts with 5× the patience.
    A start whose bounded search stalls is also searched without the limits, the result
-   shifted by multiples of 2π into them (for an arm whose joints are all revolute with
+   shifted by multiples of 2π into them, nearest to the start (for an arm whose joints are all revolute with
    ranges of at least 2π, where every solution wraps into the limits, that search comes
    first);
 2. **nearest** (optional, ``nearest=True``) — a descent along the solutions toward q0:
@@ -228,16 +228,22 @@ def _verified(prob: _Problem, q: np.ndarray, tol: float) -> np.ndarray:
     return q
 
 
-def _wrap_into_limits(arm, q: np.ndarray, revolute: np.ndarray) -> np.ndarray:
-    """Shift the revolute joints by multiples of 2π into the limits where possible.
+def _wrap_into_limits(arm, q: np.ndarray, revolute: np.ndarray, near: np.ndarray) -> np.ndarray:
+    """Shift the revolute joints by multiples of 2π into the limits, nearest to ``near``, where possible.
 
-    Revolute joints (mask ``revolute``) shifted by multiples of 2π into [lower, upper]
-    where possible, else to the representative nearest to the range.
+    Revolute joints (mask ``revolute``): the representative q_i − 2πk nearest to near_i (the
+    search's start), or, outside [lower, upper], the one a turn further into it; where neither
+    is within the limits, one that is (the lowest), else the representative nearest to the
+    range. (Taking the lowest in-limit one always put a UR's joint, limits ±2π, a turn below
+    the start: the nearest phase then stayed near that copy, 6 rad from q0 for a 1 cm move.)
     """
     lo, hi = arm.lower, arm.upper
-    x = lo + np.mod(q - lo, 2 * np.pi)  # in [lo, lo + 2π)
-    x = np.where((x <= hi) | (x - hi <= lo - (x - 2 * np.pi)), x, x - 2 * np.pi)
-    return np.where(revolute, x, q)
+    turn = 2 * np.pi
+    x = q - turn * np.round((q - near) / turn)
+    x = np.where(x > hi, x - turn, np.where(x < lo, x + turn, x))
+    y = lo + np.mod(q - lo, turn)  # in [lo, lo + 2π)
+    y = np.where((y <= hi) | (y - hi <= lo - (y - turn)), y, y - turn)
+    return np.where(revolute, np.where((x >= lo) & (x <= hi), x, y), q)
 
 
 def _search(search, arm, q0, rng, *, tol: float, patience: int, restarts: int):
@@ -258,7 +264,7 @@ def _search(search, arm, q0, rng, *, tol: float, patience: int, restarts: int):
             # and shift the revolute joints by 2π into the limits
             q_free, err_free = search.reach(start, tol=tol, patience=patience, free=True)
             if err_free <= tol:
-                q_free = _wrap_into_limits(arm, q_free, search.chain.revolute)
+                q_free = _wrap_into_limits(arm, q_free, search.chain.revolute, np.asarray(start))
                 if arm.within_limits(q_free):
                     q, err = search.reach(q_free, tol=tol, patience=patience)
                 elif not over:

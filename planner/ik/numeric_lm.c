@@ -507,9 +507,11 @@ void nlm_nearest(const double *ch, const double *lower, const double *upper, con
     }
 }
 
-/* The shift of q_i by a multiple of 2π into [lower_i, upper_i] where one exists, else to the
- * representative nearest to the range (numeric._wrap_into_limits), for the revolute joints. */
-static void wrap_into_limits(const double *ch, const double *lower, const double *upper, double *q)
+/* The shift of q_i by a multiple of 2π nearest to near_i (the search's start), or, outside [lower_i,
+ * upper_i], the one a turn further into it; where neither is within the limits, one that is (the lowest),
+ * else the representative nearest to the range (numeric._wrap_into_limits), for the revolute joints. */
+static void wrap_into_limits(const double *ch, const double *lower, const double *upper, const double *near,
+                             double *q)
 {
     int n = (int)ch[0];
     const double *rev = ch + 1 + 19 * n;
@@ -517,10 +519,17 @@ static void wrap_into_limits(const double *ch, const double *lower, const double
     for (int i = 0; i < n; i++) {
         if (rev[i] == 0.0)
             continue;
-        double r = fmod(q[i] - lower[i], turn);
-        double x = lower[i] + (r < 0.0 ? r + turn : r);
-        if (!(x <= upper[i] || x - upper[i] <= lower[i] - (x - turn)))
+        double x = q[i] - turn * nearbyint((q[i] - near[i]) / turn);
+        if (x > upper[i])
             x -= turn;
+        else if (x < lower[i])
+            x += turn;
+        if (!(x >= lower[i] && x <= upper[i])) {
+            double r = fmod(q[i] - lower[i], turn);
+            x = lower[i] + (r < 0.0 ? r + turn : r);
+            if (!(x <= upper[i] || x - upper[i] <= lower[i] - (x - turn)))
+                x -= turn;
+        }
         q[i] = x;
     }
 }
@@ -550,7 +559,7 @@ static double one_start(const double *ch, const double *lower, const double *upp
     if (err > tol) {
         memcpy(q_free, s, n * sizeof(double));
         if (nlm_reach(ch, free_lower, free_upper, target, pose, q_free, tol, patience, state) <= tol) {
-            wrap_into_limits(ch, lower, upper, q_free);
+            wrap_into_limits(ch, lower, upper, s, q_free);
             if (within(n, q_free, lower, upper)) {
                 memcpy(q, q_free, n * sizeof(double));
                 err = nlm_reach(ch, lower, upper, target, pose, q, tol, patience, state);
