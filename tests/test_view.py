@@ -213,3 +213,30 @@ def test_cli_view_writes_the_page(tmp_path, capsys, panda):
             f"planner: error: --scene {scene}: not a regular file (a folder, a device, a FIFO or a socket)"
         ]
     assert not (tmp_path / "w.html").exists()
+
+
+def test_a_urdf_arm_is_drawn_without_fitting_its_collision_proxy(monkeypatch):
+    """The UR10 (example-robot-data): its page is drawn from the exact shapes, no proxy fitted.
+
+    The view read ``arm.geometry``, which fits the sphere proxy (192 s of a first view of
+    panda_collision.urdf on a loaded machine, before the fit was cached) only to draw the links
+    without a readable visual. The links drawn from collision shapes are those of the full
+    geometry, shape for shape, and the arm's own geometry is left unread.
+    """
+    from conftest import robot_urdf
+
+    path = robot_urdf("ur_description/urdf/ur10_robot.urdf")
+    arm = pl.robots.from_urdf(path, tip="tool0")
+    traj = _motion(arm, duration=1.0)
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a proxy was fitted to draw the arm")
+
+    with monkeypatch.context() as patch:
+        patch.setattr("planner.collision.proxy.fit_proxy", refuse)
+        page = view.show(traj, arm, fps=10, visual=False)
+    assert page.geometry == "collision" and "_geometry" not in arm.__dict__
+    items = _decode(page.html)[0]["items"]
+    full = pl.robots.from_urdf(path, tip="tool0").geometry  # with its proxy, fitted (or cached)
+    expected = [(b.name, b.joint, s.kind) for b in full.bodies for s in b.shapes]
+    assert [(i["name"], i["joint"], i["kind"]) for i in items] == expected

@@ -639,10 +639,12 @@ class GeometrySource:
         values = tuple(sorted((str(k), float(v)) for k, v in (locked or {}).items()))
         return cls(urdf, file_sha256(urdf), srdf, spheres, values)
 
-    def load(self, model) -> ArmGeometry | None:
-        """Read the geometry for the arm's Pinocchio ``model`` (see :func:`load_geometry`)."""
+    def load(self, model, *, proxy: bool = True) -> ArmGeometry | None:
+        """Read the geometry for the arm's Pinocchio ``model`` (see :func:`load_geometry`; ``proxy`` too)."""
         if not os.path.isfile(self.urdf) or file_sha256(self.urdf) != self.digest:
             raise InvalidInput(
                 f"URDF {self.urdf} is missing or has changed since the arm was loaded: load the arm again"
             )
-        return load_geometry(model, self.urdf, srdf=self.srdf, spheres=self.spheres, locked=dict(self.locked))
+        return load_geometry(
+            model, self.urdf, srdf=self.srdf, spheres=self.spheres, locked=dict(self.locked), proxy=proxy
+        )

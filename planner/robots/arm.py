@@ -208,6 +208,20 @@ class Arm:
             self.__dict__.setdefault("_geometry", loaded)
         return self.__dict__["_geometry"]
 
+    def exact_geometry(self):
+        """Return the collision geometry's exact shapes (an ArmGeometry or None), the proxy not needed.
+
+        The geometry already read (:attr:`geometry`) when it has been; else it is read from its
+        URDF without fitting the sphere proxy (which takes seconds to minutes on some arms'
+        meshes) and not kept: for drawing the shapes (:mod:`planner.view`), not for distances.
+        """
+        if "_geometry" in self.__dict__:
+            return self.__dict__["_geometry"]
+        source = self._geometry_source
+        if source is None or not hasattr(source, "load"):
+            return source
+        return source.load(self._model, proxy=False)
+
     @property
     def model(self) -> pin.Model:
         """A copy of the Pinocchio model (the arm's own stays unchanged)."""

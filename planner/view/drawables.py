@@ -177,8 +177,8 @@ def arm_drawables(arm: Arm, *, urdf=None, visual: bool = True) -> tuple[list[Dra
     Parameters
     ----------
     arm : Arm
-        The arm; its collision geometry is the fallback: read from ``urdf`` when given (its
-        exact shapes, without fitting a proxy), else :attr:`~planner.robots.Arm.geometry`.
+        The arm; its collision geometry is the fallback: its exact shapes, without fitting a
+        proxy, read from ``urdf`` when given, else :meth:`~planner.robots.Arm.exact_geometry`.
     urdf : str or os.PathLike, optional
         The arm's URDF, to read visuals from; default the file the arm's geometry was read from.
     visual : bool
@@ -189,8 +189,8 @@ def arm_drawables(arm: Arm, *, urdf=None, visual: bool = True) -> tuple[list[Dra
     (drawables, source)
         ``source`` is ``"visual"``, ``"collision"`` or ``"visual+collision"`` (some links each).
     """
-    if urdf is None:
-        geometry = arm.geometry
+    if urdf is None:  # the exact shapes: a proxy fitted for a picture took minutes on some arms
+        geometry = arm.exact_geometry()
         if geometry is not None and os.path.isfile(geometry.source):
             urdf = geometry.source
     else:  # the exact shapes only: no sphere proxy to fit for a picture
