@@ -66,6 +66,20 @@ class JointAxis:
 _AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
 
 
+def frame_id(model: pin.Model, name: str) -> int | None:
+    """Return the index of the frame ``name`` of ``model``, or None when it has none of that name.
+
+    A URDF may name a link and a joint alike (the SO-100's ``gripper``: the link and the jaw's
+    joint), which gives two frames of one name, and Pinocchio's ``getFrameId(name)`` then raises
+    a ValueError; the link's (BODY) frame is taken then, else the first of them.
+    """
+    ids = [i for i, frame in enumerate(model.frames) if frame.name == name]
+    if len(ids) > 1:
+        bodies = [i for i in ids if model.frames[i].type == pin.FrameType.BODY]
+        ids = bodies or ids
+    return ids[0] if ids else None
+
+
 def _frozen(a: np.ndarray) -> np.ndarray:
     """Return a read-only float copy of ``a``."""
     out = np.array(a, dtype=float)
@@ -145,7 +159,7 @@ class Arm:
             raise InvalidInput(f"dh: expected a DHTable or None, got a {type(dh).__name__}")
         if not 1 <= model.njoints - 1 <= MAX_JOINTS:
             raise InvalidInput(f"an Arm has 1 to {MAX_JOINTS} joints, this model has {model.njoints - 1}")
-        if not model.existFrame(tip):
+        if frame_id(model, tip) is None:
             frames = [f.name for f in model.frames]
             raise InvalidInput(f"tip frame {tip!r} is not in the model; frames: {frames}")
         if model.nq != model.nv or model.nq != model.njoints - 1:
@@ -166,7 +180,7 @@ class Arm:
         self.name = name
         self.tip = tip
         self.dh = dh
-        self.frame_id = model.getFrameId(tip)
+        self.frame_id = frame_id(model, tip)
         frame = model.frames[self.frame_id]
         if frame.parentJoint != model.njoints - 1:
             raise InvalidInput(f"tip frame {tip!r} is not attached after the last joint of the chain")

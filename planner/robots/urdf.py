@@ -27,7 +27,7 @@ from planner._checks import MAX_MAGNITUDE, as_label, as_path, as_vector, check_n
 from planner._silence import silenced
 from planner.collision.geometry import GeometrySource, locked_configuration
 from planner.errors import InvalidInput
-from planner.robots.arm import Arm
+from planner.robots.arm import Arm, frame_id
 
 __all__ = ["from_urdf"]
 
@@ -138,7 +138,8 @@ def from_urdf(
     path : str or os.PathLike
         The URDF file.
     tip : str
-        Name of the frame (link or joint) whose pose is the hand pose.
+        Name of the frame (link or joint) whose pose is the hand pose (a link and a joint of
+        the same name: the link).
     base : str, optional
         Name of a frame on the path from the root to ``tip`` where the arm starts: the joints
         up to it (e.g. a mobile base's or a torso's: PR2's ``torso_lift_link``, TIAGo's
@@ -183,10 +184,11 @@ def from_urdf(
             model = pin.buildModelFromUrdf(path)
     except (RuntimeError, ValueError) as exc:
         raise InvalidInput(f"cannot parse URDF {path}: {exc}") from None
-    if not model.existFrame(tip):
+    tip_id = frame_id(model, tip)
+    if tip_id is None:
         names = sorted({f.name for f in model.frames if f.name != "universe"})
         raise InvalidInput(f"tip frame {tip!r} not found in {path}; frames: {names}")
-    tip_joint = model.frames[model.getFrameId(tip)].parentJoint
+    tip_joint = model.frames[tip_id].parentJoint
     if tip_joint == 0:
         raise InvalidInput(
             f"tip frame {tip!r} of {path} is fixed to the root: there is no joint between the "
@@ -197,7 +199,9 @@ def from_urdf(
     fixed = [j for j in range(1, model.njoints) if j not in support]
     values = _locked_values(model, fixed, locked, path)
     if fixed:
-        model = pin.buildReducedModel(model, fixed, locked_configuration(model, values))
+        configuration = locked_configuration(model, values)
+        _unshadow(model, fixed)
+        model = pin.buildReducedModel(model, fixed, configuration)
     if any(_bounded_joint(model.joints[j]) is not None for j in range(1, model.njoints)):
         model = _with_bounded_revolutes(model, lo, hi)
     lower, upper = model.lowerPositionLimit, model.upperPositionLimit
@@ -211,15 +215,35 @@ def from_urdf(
     return arm
 
 
+def _unshadow(model: pin.Model, joints: list[int]) -> None:
+    """Rename, in place, the joints to be locked that share their name with a link: ``<name> (joint)``.
+
+    ``pin.buildReducedModel`` looks a locked joint's frame up by its name alone and raises a
+    ValueError where a link has that name too (the SO-100's ``gripper``: the hand link and the
+    jaw's joint). The locked joint is then only a fixed frame of the arm, under the new name.
+    """
+    links = {f.name for f in model.frames if f.type == pin.FrameType.BODY}
+    for j in joints:
+        name = model.names[j]
+        if name not in links:
+            continue
+        for i, frame in enumerate(model.frames):
+            if frame.type == pin.FrameType.JOINT and frame.name == name:
+                frame.name = f"{name} (joint)"
+                model.frames[i] = frame
+        model.names[j] = f"{name} (joint)"
+
+
 def _upstream(model: pin.Model, base: str | None, tip: str, tip_joint: int, path) -> set[int]:
     """Return the joints from the root to frame ``base`` (its parent joint included): locked."""
     if base is None:
         return set()
     base = as_label(base, "base")
-    if not model.existFrame(base):
+    base_id = frame_id(model, base)
+    if base_id is None:
         names = sorted({f.name for f in model.frames if f.name != "universe"})
         raise InvalidInput(f"base frame {base!r} not found in {path}; frames: {names}")
-    base_joint = model.frames[model.getFrameId(base)].parentJoint
+    base_joint = model.frames[base_id].parentJoint
     if base_joint not in model.supports[tip_joint]:
         raise InvalidInput(
             f"base frame {base!r} of {path} is not on the path from the root to the tip {tip!r}: "
