@@ -25,7 +25,7 @@ import pinocchio as pin
 
 from planner._checks import MAX_MAGNITUDE, as_label, as_path, as_vector, check_number, file_problem
 from planner._silence import silenced
-from planner.collision.geometry import GeometrySource, locked_configuration
+from planner.collision.geometry import GeometrySource, locked_configuration, read_xml
 from planner.errors import InvalidInput
 from planner.robots.arm import Arm, frame_id
 
@@ -196,8 +196,10 @@ def from_urdf(
         )
     upstream = _upstream(model, base, tip, tip_joint, path)
     support = set(model.supports[tip_joint]) - upstream
+    mimics = _mimics(path, model, support, tip)
+    support -= {model.getJointId(name) for name in mimics}  # each follows a locked joint: locked
     fixed = [j for j in range(1, model.njoints) if j not in support]
-    values = _locked_values(model, fixed, locked, path)
+    values = _mimic_values(model, mimics, _locked_values(model, fixed, locked, path), path)
     if fixed:
         configuration = locked_configuration(model, values)
         _unshadow(model, fixed)
@@ -232,6 +234,66 @@ def _unshadow(model: pin.Model, joints: list[int]) -> None:
                 frame.name = f"{name} (joint)"
                 model.frames[i] = frame
         model.names[j] = f"{name} (joint)"
+
+
+def _mimics(path, model: pin.Model, support: set[int], tip: str) -> dict[str, tuple[str, float, float]]:
+    """Return the URDF's ``<mimic>`` joints: name → (the joint it follows, multiplier, offset).
+
+    Pinocchio's model makes every mimic joint a joint of its own. A joint that follows another is
+    not one the arm can move on its own: one on the chain (a Panda's ``panda_finger_joint2``
+    before ``panda_rightfinger``) whose leader is locked is locked with it; one that follows an
+    arm joint, on the chain or not, is refused (an Arm's joints are independent; the joint
+    that follows would stay where it was locked while its leader moved).
+    """
+    arm = {model.names[j] for j in support}
+    out = {}
+    for joint in read_xml(os.fspath(path), "URDF").findall("joint"):
+        mimic = joint.find("mimic")
+        name = joint.get("name")
+        if mimic is None or name is None or not model.existJointName(name):
+            continue
+        leader = mimic.get("joint", "")
+        try:
+            multiplier, offset = float(mimic.get("multiplier", 1.0)), float(mimic.get("offset", 0.0))
+        except ValueError:
+            multiplier = offset = float("nan")
+        if not (np.isfinite(multiplier) and np.isfinite(offset)):
+            raise InvalidInput(f"{path}: joint {name!r}: its <mimic> multiplier and offset must be finite")
+        if leader in arm:
+            raise InvalidInput(
+                f"{path}: joint {name!r} follows {leader!r} (<mimic>), a joint of the arm to {tip!r}: "
+                "an Arm's joints move independently; choose a tip before "
+                f"{leader!r}, or make {name!r} a fixed joint"
+            )
+        out[name] = (leader, multiplier, offset)
+    return out
+
+
+def _mimic_values(model: pin.Model, mimics, values: dict[str, float], path) -> dict[str, float]:
+    """Return the locked values with each mimic joint at multiplier · (its leader's value) + offset.
+
+    A value given for a mimic joint must be that one (the leader's value is its own locked
+    value, 0 when not given).
+    """
+    out = dict(values)
+    for name, (leader, multiplier, offset) in mimics.items():
+        value = multiplier * values.get(leader, 0.0) + offset
+        if name in values and abs(values[name] - value) > 1e-12:
+            raise InvalidInput(
+                f"locked[{name!r}] = {values[name]:g}, but {name!r} follows {leader!r} in {path}: "
+                f"{multiplier:g} · {values.get(leader, 0.0):g} + {offset:g} = {value:g}; "
+                f"lock {leader!r} instead"
+            )
+        joint = model.joints[model.getJointId(name)]
+        if joint.nq == 1:
+            lo, hi = model.lowerPositionLimit[joint.idx_q], model.upperPositionLimit[joint.idx_q]
+            if not lo - 1e-12 <= value <= hi + 1e-12:
+                raise InvalidInput(
+                    f"{name!r} follows {leader!r} in {path} to {value:g}, outside its limits [{lo:g}, {hi:g}]"
+                )
+        if value != 0.0 or name in values:
+            out[name] = value
+    return out
 
 
 def _upstream(model: pin.Model, base: str | None, tip: str, tip_joint: int, path) -> set[int]:
