@@ -5,7 +5,8 @@ messages (:mod:`planner.problems.files`: every key checked, one ``ProblemFileErr
 the file and the dotted key):
 
 ``name``, ``description``; ``[robot]`` ``kind = "urdf"``, ``file``, ``tip``, ``srdf``,
-``spheres`` (paths relative to the problem file); ``[start]`` ``q`` / ``q_deg``; ``[goal]``
+``spheres`` (paths relative to the problem file, or with ``package`` inside that installed data
+package: ``example-robot-data``, ``rtb-data``); ``[start]`` ``q`` / ``q_deg``; ``[goal]``
 ``q`` / ``q_deg`` (a configuration) or ``position`` (+ ``rpy_deg``) / ``pose`` (a hand pose;
 a position alone is refused: a plan needs the whole pose); ``[limits]`` ``v_max`` (default the
 URDF's), ``a_max``, ``j_max``; ``[plan]`` the options of :func:`planner.plan` (``margin``,
@@ -24,12 +25,16 @@ from planner import _checks
 from planner.errors import InvalidInput
 from planner.problems.files import (
     CHAIN_KEYS,
+    DATA_PACKAGES,
     _angles,
+    _beside,
     _limit,
+    _package_file,
     _read_toml,
     _scene,
     _Table,
     _target,
+    _vector,
     chain_options,
     urdf_arm,
 )
@@ -37,7 +42,7 @@ from planner.problems.files import (
 __all__ = ["PlanProblem", "load_plan", "is_plan_problem"]
 
 _ROOT = {"name", "description", "robot", "start", "goal", "limits", "plan", "scene"}
-_ROBOT = {"kind", "file", "tip", "srdf", "spheres", *CHAIN_KEYS}
+_ROBOT = {"kind", "package", "file", "tip", "srdf", "spheres", *CHAIN_KEYS}
 
 
 @dataclass(frozen=True)
@@ -78,10 +83,20 @@ def _file(table: _Table, key: str, *, required: bool) -> str | None:
 
 def _robot(table: _Table):
     table.string("kind", required=True, choices=("urdf",))
-    urdf = _file(table, "file", required=True)
+    package = table.string("package", None, choices=tuple(DATA_PACKAGES))
+    if package is None:
+        urdf = _file(table, "file", required=True)
+        srdf = _file(table, "srdf", required=False)
+        spheres = _file(table, "spheres", required=False)
+    else:  # the files inside an installed data package, as a reaching or task problem's
+        name = table.string("file", required=True, max_length=_checks.MAX_PATH_LENGTH)
+        urdf, where = _package_file(table, package, name), f"in the data package {package}"
+        if not os.path.isfile(urdf):
+            table.fail(table.dotted("file"), "", reason=f"URDF not found: {urdf} ({where})")
+        srdf, spheres = (
+            (_beside(table, key, package, where) or (None, None))[1] for key in ("srdf", "spheres")
+        )
     tip = table.string("tip", required=True)
-    srdf = _file(table, "srdf", required=False)
-    spheres = _file(table, "spheres", required=False)
     chain = chain_options(table)
     table.done(_ROBOT)
     arm = urdf_arm(table, urdf, tip, chain, srdf=srdf, spheres=spheres)
@@ -148,10 +163,10 @@ def _jerk(table: _Table, n: int) -> np.ndarray | None:
     if value is None:
         return None
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        value = [value] * n
-    arr = table.vector("j_max", n) if isinstance(value, list) else None
-    if arr is None:
+        value = [value] * n  # one number for every joint (it was refused: "expected a list of n")
+    if not isinstance(value, list):
         table.fail(table.dotted("j_max"), f"{n} numbers or one number", value)
+    arr = _vector(table, table.dotted("j_max"), value, n)
     for x in arr:
         table.check(
             table.dotted("j_max"), _checks.check_positive, x, min=_checks.MIN_RATE, max=_checks.MAX_JERK
