@@ -70,3 +70,9 @@ def test_each_bad_argument_is_named(kwargs, name):
 def test_bad_paths_are_refused(path):
     with pytest.raises(pl.InvalidInput, match=r"^path"):
         retime(path, v_max=1.0, a_max=2.0)
+
+
+def test_a_single_configuration_is_named_as_such():
+    """One configuration (n,) for a path: it was told to have shape "(N, N)"."""
+    with pytest.raises(pl.InvalidInput, match=r"waypoints \(K, n\).*one row of shape \(6,\).*np.stack"):
+        retime(np.zeros(6), v_max=1.0, a_max=1.0, j_max=100.0)

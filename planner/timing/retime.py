@@ -122,6 +122,11 @@ def _waypoints(path) -> np.ndarray:
     """
     if isinstance(path, Trajectory):
         path = path.q
+    if isinstance(path, np.ndarray) and path.ndim == 1:  # as_matrix would ask for a shape "(N, N)"
+        raise InvalidInput(
+            f"path: expected waypoints (K, n), one row of n joint values per waypoint (K ≥ 2), got "
+            f"one row of shape {path.shape}: stack the configurations, e.g. np.stack([q_start, q_goal])"
+        )
     Q = as_matrix(path, (-1, -1), "path (K, n) [rad]", bound=MAX_MAGNITUDE, cap=MAX_PATH_POINTS)
     check_count(Q.shape[0], "path (its waypoints K)", min=2, cap=MAX_PATH_POINTS)
     check_count(Q.shape[1], "path (its joints n)", min=1, cap=MAX_JOINTS)
