@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from test_trajopt_via_edge import verified
 from via_edge import joint_case
 
+import planner as pl
 from planner.errors import NotConverged
 from planner.trajopt import Via, min_jerk
 from planner.trajopt.via import budget, locate, on_knot, search
@@ -116,3 +117,35 @@ def test_stops_at_free_times_end_at_a_local_minimum_of_the_cost(name, seed):
             moved = times.copy()
             moved[i] += step * T
             assert _cost_at(arm, q0, kwargs, moved) >= cost * (1.0 - 1e-9), (i, step)
+
+
+@pytest.mark.parametrize("kind", ["q", "position"])
+def test_a_single_free_stop_of_a_held_out_arm_ends_at_a_local_minimum(kind):
+    """One via point, a stop at a free time, on the UR10 (example-robot-data): it raised a ValueError.
+
+    The search's first guess of a stop's time lies on a knot, where it is held (its cost has a
+    kink there), so no free time was left to descend along and the gap variables were empty.
+    The truths: the stop met on the exact cubic (FK for a hand point), and the cost no lower
+    with the time moved by 1e-5 T and 1e-3 T either way (solves at those given times).
+    """
+    from conftest import robot_urdf
+
+    arm = pl.robots.from_urdf(robot_urdf("ur_description/urdf/ur10_robot.urdf"), tip="tool0")
+    q0 = np.array([1.0, -1.2, 1.5, -1.9, -1.57, 0.3])
+    q_goal = q0 + np.array([0.3, -0.2, 0.25, 0.1, -0.15, 0.2])
+    point = q0 + np.array([0.25, 0.1, -0.1, 0.2, 0.1, -0.1])
+    via = Via.joint(point, stop=True) if kind == "q" else Via.hand(arm.position(point), stop=True)
+    kwargs = dict(q_goal=q_goal, duration=2.0, knots=21, cost="joint", via=[via])
+    traj = min_jerk(arm, q0, **kwargs)
+    (record,) = traj.info["via"]
+    q, qd, qdd = (x[0] for x in traj.at(np.array([record["t"]])))
+    reached = np.abs(q - point).max() if kind == "q" else np.linalg.norm(arm.position(q) - via.value)
+    assert reached <= 1e-9 and np.abs(qd).max() <= 1e-9 and np.abs(qdd).max() <= 1e-8
+
+    def cost_at(t):
+        stop = Via.joint(via.value, t=t, stop=True) if kind == "q" else Via.hand(via.value, t=t, stop=True)
+        return min_jerk(arm, q0, **dict(kwargs, via=[stop])).info["cost"]
+
+    cost = traj.info["cost"]
+    for step in (-1e-3, -1e-5, 1e-5, 1e-3):
+        assert cost_at(record["t"] + step * 2.0) >= cost * (1.0 - 1e-9), step

@@ -570,9 +570,10 @@ def search(
     while True:
         try:
             searched[:] = free & ~held
-            s = _descend(
-                solve, s, searched, step, xtol, model, kinks & ~held, intervals, refused, again=not first
-            )
+            if searched.any():  # every free time held on a knot (one free stop): nothing to descend
+                s = _descend(
+                    solve, s, searched, step, xtol, model, kinks & ~held, intervals, refused, again=not first
+                )
             first = False
         except _Kink as kink:
             first = False
