@@ -84,3 +84,12 @@ def test_a_data_package_file_that_is_not_there_is_named(tmp_path):
     path.write_text(PROBLEM.replace("j_max = 5000.0", 'j_max = "fast"'))
     with pytest.raises(ProblemFileError, match=r"limits\.j_max.*6 numbers or one number"):
         load_plan(path)
+
+
+def test_a_via_pose_without_a_free_solution_is_named_as_the_via_point(problem):
+    """All IK solutions of a stop's hand pose collide with the wall: the message said "the goal pose"."""
+    loaded, _ = problem
+    arm, start = loaded.arm, loaded.start
+    inside = start + np.array([0.4, 0.1, 0.0, 0.0, 0.0, 0.0])  # wrist_1 2 cm into the wall
+    with pytest.raises(pl.Unreachable, match=r"solutions of the via\[0\] pose"):
+        pl.plan(arm, loaded.scene, start, loaded.goal, via=[pl.trajopt.Via.hand(arm.fk(inside), stop=True)])

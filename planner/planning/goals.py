@@ -95,12 +95,14 @@ def goal_configurations(
     per_interval: int = 24,
     numeric_starts: int = 16,
     seed: int = 0,
+    what: str = "goal",
 ) -> tuple[np.ndarray, str, int]:
     """Return (goals (k, n), source, candidates): free goal configurations, nearest to ``start`` first.
 
     ``goal`` is a configuration (n,) or a hand pose (4, 4) (module docstring); ``source`` is
     "configuration", "closed-form" or "numeric", ``candidates`` the IK solutions found before
-    the collision filter (1 for a configuration).
+    the collision filter (1 for a configuration). ``what`` names the point in the messages
+    ("goal", or a via point's "via[i]").
 
     Raises
     ------
@@ -111,25 +113,25 @@ def goal_configurations(
     """
     arm = model.arm
     if goal.shape == (arm.n,):
-        check_endpoint(model, goal, "goal")
+        check_endpoint(model, goal, what)
         return goal[None, :].copy(), "configuration", 1
     if goal.shape != (4, 4):
         raise InvalidInput(
-            f"goal: expected a configuration ({arm.n},) or a hand pose (4, 4), got shape {goal.shape}"
+            f"{what}: expected a configuration ({arm.n},) or a hand pose (4, 4), got shape {goal.shape}"
         )
     Q, source = _ik_candidates(
         model, goal, start, per_interval=per_interval, numeric_starts=numeric_starts, seed=seed
     )
     if Q.shape[0] == 0:
         raise Unreachable(
-            f"the goal pose has no inverse-kinematics solution within the joint limits ({source} IK"
+            f"the {what} pose has no inverse-kinematics solution within the joint limits ({source} IK"
             + ("" if source == "closed-form" else f", from the start and {numeric_starts} random starts")
             + ")"
         )
     free = ~model.in_collision_batch(Q)
     if not np.any(free):
         raise Unreachable(
-            f"every one of the {Q.shape[0]} inverse-kinematics solutions of the goal pose ({source} IK) "
+            f"every one of the {Q.shape[0]} inverse-kinematics solutions of the {what} pose ({source} IK) "
             f"is in collision on the exact model (margin {model.margin:g} m)"
         )
     F = Q[free]

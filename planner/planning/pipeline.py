@@ -427,7 +427,7 @@ def _leg(
     check_endpoint(model, q0, names[0])
     if target.shape == (arm.n,):
         check_endpoint(model, target, names[1])  # the message names the via point
-    goals, source, candidates = goal_configurations(model, q0, target, seed=seed)
+    goals, source, candidates = goal_configurations(model, q0, target, seed=seed, what=names[1])
     goal_time = time.perf_counter() - clock
 
     tick = time.perf_counter()
