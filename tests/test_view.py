@@ -240,3 +240,36 @@ def test_a_urdf_arm_is_drawn_without_fitting_its_collision_proxy(monkeypatch):
     full = pl.robots.from_urdf(path, tip="tool0").geometry  # with its proxy, fitted (or cached)
     expected = [(b.name, b.joint, s.kind) for b in full.bodies for s in b.shapes]
     assert [(i["name"], i["joint"], i["kind"]) for i in items] == expected
+
+
+def test_unreadable_collision_meshes_leave_the_visuals_drawn(tmp_path):
+    """The UR10 with its visual meshes found and its collision meshes not: the page, not an error.
+
+    The view read the whole collision geometry first and refused the arm when one mesh was
+    missing, although every link but ``ee_link`` (a collision box, no visual) has a readable
+    visual. The page draws the visuals and names the link it could not draw.
+    """
+    from conftest import robot_urdf
+
+    original = Path(robot_urdf("ur_description/urdf/ur10_robot.urdf"))
+    robots = original.parents[2]  # .../example-robot-data/robots
+    text = original.read_text()
+    text = re.sub(
+        r"(<visual>.*?)package://example-robot-data/robots/", rf"\g<1>{robots.as_posix()}/", text, flags=re.S
+    )
+    text = text.replace(
+        "package://example-robot-data/robots/ur_description/meshes/ur10/collision/", "package://gone/"
+    )
+    (tmp_path / "ur10.urdf").write_text(text)
+    arm = pl.robots.from_urdf(tmp_path / "ur10.urdf", tip="tool0")
+    with pytest.raises(pl.InvalidInput, match="not found"):
+        arm.geometry  # noqa: B018 - the collision meshes cannot be read
+    page = view.show(_motion(arm, duration=1.0), arm, fps=10)
+    assert page.geometry == "visual (not drawn, their collision meshes unreadable: ee_link)"
+    names = {item["name"] for item in _decode(page.html)[0]["items"]}
+    assert names == {
+        f"{link}_link"
+        for link in ("base", "shoulder", "upper_arm", "forearm", "wrist_1", "wrist_2", "wrist_3")
+    }
+    with pytest.raises(pl.InvalidInput, match="not found"):
+        view.show(_motion(arm, duration=1.0), arm, fps=10, visual=False)  # nothing to draw it with

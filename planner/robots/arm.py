@@ -237,6 +237,13 @@ class Arm:
         return source.load(self._model, proxy=False)
 
     @property
+    def geometry_urdf(self) -> str | None:
+        """The URDF file the collision geometry is (or is to be) read from, without reading it; or None."""
+        if "_geometry" in self.__dict__:
+            return getattr(self.__dict__["_geometry"], "source", None) or None
+        return getattr(self._geometry_source, "urdf", None)
+
+    @property
     def model(self) -> pin.Model:
         """A copy of the Pinocchio model (the arm's own stays unchanged)."""
         return pin.Model(self._model)

@@ -30,7 +30,9 @@ class View:
     frames : int
         Frames of the motion it plays.
     geometry : str
-        The arm's geometry drawn: ``"visual"``, ``"collision"`` or ``"visual+collision"``.
+        The arm's geometry drawn: ``"visual"``, ``"collision"`` or ``"visual+collision"``; with
+        " (not drawn, ...)" naming the links that have neither a readable visual nor readable
+        collision meshes.
     min_clearance : float or None
         [m] The certified minimum clearance it shows, if any.
     """

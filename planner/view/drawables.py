@@ -8,7 +8,10 @@ OBJ, STL, DAE, ...), coloured by its ``<material>`` (inline ``<color rgba>`` or 
 of the robot); a link whose visuals are missing or unreadable (a mesh file not installed, a
 format the loader refuses) is drawn with its collision shapes (:attr:`planner.robots.Arm.geometry`),
 and so is every link when ``visual`` is False or the visual meshes together exceed
-:data:`MAX_VISUAL_TRIANGLES`. A link's shapes are posed in the frame of the joint that moves it
+:data:`MAX_VISUAL_TRIANGLES`. Collision meshes that cannot be read matter only for such links
+(the links with neither are left out, and the page says which; with no readable visual at
+all, the error is raised).
+A link's shapes are posed in the frame of the joint that moves it
 (as :mod:`planner.collision.bodies`), from the Pinocchio model's link frames.
 
 The scene
@@ -189,15 +192,19 @@ def arm_drawables(arm: Arm, *, urdf=None, visual: bool = True) -> tuple[list[Dra
     (drawables, source)
         ``source`` is ``"visual"``, ``"collision"`` or ``"visual+collision"`` (some links each).
     """
+    unread: InvalidInput | None = None  # why the collision shapes could not be read
     if urdf is None:  # the exact shapes: a proxy fitted for a picture took minutes on some arms
-        geometry = arm.exact_geometry()
-        if geometry is not None and os.path.isfile(geometry.source):
-            urdf = geometry.source
+        source = arm.geometry_urdf
+        urdf = source if source is not None and os.path.isfile(source) else None
+        try:
+            geometry = arm.exact_geometry()
+        except InvalidInput as exc:  # e.g. collision meshes not installed: the visuals may do
+            geometry, unread = None, exc
     else:  # the exact shapes only: no sphere proxy to fit for a picture
         try:
             geometry = load_geometry(arm.model, urdf, proxy=False)
-        except InvalidInput:
-            geometry = None
+        except InvalidInput as exc:
+            geometry, unread = None, exc
     visuals = _visuals(os.fspath(urdf)) if visual and urdf is not None else {}
     triangles = sum(s.faces.shape[0] for shapes in visuals.values() for s, _ in shapes if s.faces is not None)
     if triangles > MAX_VISUAL_TRIANGLES:
@@ -217,13 +224,29 @@ def arm_drawables(arm: Arm, *, urdf=None, visual: bool = True) -> tuple[list[Dra
         fallback += 1
         for shape in body.shapes:
             out.append(Drawable(body.joint, shape, LINK_COLORS[body.joint % 2], body.name))
+    if unread is not None and not drawn:
+        raise unread  # no readable visual, and the collision shapes cannot be read either
+    missing = sorted(_collision_links(urdf) - drawn) if unread is not None else []
     if not out:
         raise InvalidInput(
             f"arm {arm.name!r}: nothing to draw (no readable URDF visuals and no collision geometry); "
             "load it with planner.robots.from_urdf"
         )
     source = "visual" if not fallback else ("visual+collision" if drawn else "collision")
+    if missing:  # said on the page: links with neither a readable visual nor readable collision shapes
+        source += f" (not drawn, their collision meshes unreadable: {', '.join(missing)})"
     return out, source
+
+
+def _collision_links(urdf) -> set[str]:
+    """Return the names of the URDF's links that have a ``<collision>`` element (none without a URDF)."""
+    if urdf is None:
+        return set()
+    return {
+        str(link.get("name"))
+        for link in read_xml(os.fspath(urdf), "URDF").findall("link")
+        if link.find("collision") is not None
+    }
 
 
 def scene_drawables(scene: Scene | None, *, without: str | None = None) -> list[Drawable]:
