@@ -260,14 +260,17 @@ def _polynomial_ratios(knots: KnotStates, dt: float, v_max, a_max, j_max, limits
             reach = (speed + (np.abs(qdd[:-1]) + np.abs(u) * dt) * dt) * dt  # |q(τ) − q_k| on the step
             near |= (q[:-1, joint] + reach > limits[1][joint]) | (q[:-1, joint] - reach < limits[0][joint])
     excess = None
+    per_step = np.zeros(len(knots.jerk))  # [rad] each step's excess beyond the limits (≥ 0)
     if limits is not None:
         excess = float(max(np.max(q - limits[1]), np.max(limits[0] - q)))
         if near.any():
             low, high = cubic_range(
                 q[:-1][near], knots.qd[:-1][near], knots.qdd[:-1][near], knots.jerk[near], dt
             )
-            excess = max(excess, float(max(np.max(high - limits[1]), np.max(limits[0] - low))))
-    return ratio_v, ratio_a, ratio_j, excess
+            beyond = np.maximum(np.max(high - limits[1], axis=1), np.max(limits[0] - low, axis=1))
+            per_step[near] = np.maximum(beyond, 0.0)
+            excess = max(excess, float(np.max(beyond)))
+    return ratio_v, ratio_a, ratio_j, excess, per_step
 
 
 def _speed_limit_curve(spline, grid: np.ndarray, v_max, a_max, j_max, dt: float) -> np.ndarray:
@@ -528,15 +531,22 @@ def _checked(t: np.ndarray, q: np.ndarray, v_max, a_max, j_max, limits, *, band_
     The samples first (:func:`_stream_ratios`); when they are within, the clamped spline
     through them (:func:`_knot_states`), its ratios folded into the samples' (each step
     charged to both its samples) and its position excess [rad] beyond the limits (≥ 0;
-    None without limits). NotConverged if that exceeds _SPLINE_POSITION_TOL (it is the
-    spline's interpolation error, ~J dt³ / 1000, where the path touches a limit).
+    None without limits). Where that exceeds _SPLINE_POSITION_TOL (the spline's interpolation
+    error, ~J dt³ / 1000, where the path touches a limit; it scales with the speed cubed), the
+    step's excess over the tolerance is charged as a jerk ratio and the stream is not within.
     """
     dt = float(t[1] - t[0])
     ratios = _stream_ratios(q, dt, v_max, a_max, j_max)
     if any(np.any(f < 1.0) for f in _excess_factors(ratios, band_speed=band_speed)):
         return ratios, None
     knots = _knot_states(t, q)
-    *steps, excess = _polynomial_ratios(knots, dt, v_max, a_max, j_max, limits)
+    *steps, excess, per_step = _polynomial_ratios(knots, dt, v_max, a_max, j_max, limits)
+    if excess is not None and excess > _SPLINE_POSITION_TOL:
+        # the spline's interpolation error where the path touches a limit, ~ J dt³ / 1000 (at
+        # dt = 4 ms, 1–4 µrad on 3 of 117 random walks clipped to the limits): it scales with
+        # the speed cubed, so it is charged as a jerk excess (e/tol)·(1 + 10⁻³), which lowers
+        # the speed there (or dilates) as a jerk excess would
+        steps[2] = np.maximum(steps[2], per_step / _SPLINE_POSITION_TOL * (1.0 + 1e-3))
     folded = []
     for r, p in zip(ratios[:3], steps, strict=True):
         r = r.copy()
@@ -544,11 +554,7 @@ def _checked(t: np.ndarray, q: np.ndarray, v_max, a_max, j_max, limits, *, band_
         r[1:] = np.maximum(r[1:], p)
         folded.append(r)
     if excess is not None and excess > _SPLINE_POSITION_TOL:
-        raise NotConverged(  # pragma: no cover - the interpolation error is ~ J dt³ / 1000
-            f"the spline between the retimed samples leaves the position limits by {excess:.3g} rad",
-            status="limits_violated",
-            solver="toppra",
-        )
+        return (*folded, ratios[3]), None
     return (*folded, ratios[3]), (knots, None if excess is None else max(excess, 0.0))
 
 
