@@ -234,6 +234,10 @@ class Arm:
         source = self._geometry_source
         if source is None or not hasattr(source, "load"):
             return source
+        from planner.collision.geometry import GeometrySource
+
+        if not isinstance(source, GeometrySource):  # e.g. capsules: no proxy to leave out
+            return source.load(self._model)
         return source.load(self._model, proxy=False)
 
     @property
