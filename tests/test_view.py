@@ -273,3 +273,13 @@ def test_unreadable_collision_meshes_leave_the_visuals_drawn(tmp_path):
     }
     with pytest.raises(pl.InvalidInput, match="not found"):
         view.show(_motion(arm, duration=1.0), arm, fps=10, visual=False)  # nothing to draw it with
+
+
+def test_a_capsule_arm_is_drawn_with_its_capsules():
+    """ARMAR's geometry is capsules (no URDF): drawn from them, one item per capsule body shape."""
+    arm = pl.robots.armar7()
+    page = view.show(_motion(arm, duration=1.0), arm, fps=5)
+    assert page.geometry == "collision"
+    items = _decode(page.html)[0]["items"]
+    expected = [(b.name, b.joint) for b in arm.geometry.bodies for _ in b.shapes]
+    assert [(i["name"], i["joint"]) for i in items] == expected
