@@ -66,6 +66,20 @@ class JointAxis:
 _AXES = {"X": np.array([1.0, 0.0, 0.0]), "Y": np.array([0.0, 1.0, 0.0]), "Z": np.array([0.0, 0.0, 1.0])}
 
 
+def frame_id(model: pin.Model, name: str) -> int | None:
+    """Return the index of the frame ``name`` of ``model``, or None when it has none of that name.
+
+    A URDF may name a link and a joint alike (the SO-100's ``gripper``: the link and the jaw's
+    joint), which gives two frames of one name, and Pinocchio's ``getFrameId(name)`` then raises
+    a ValueError; the link's (BODY) frame is taken then, else the first of them.
+    """
+    ids = [i for i, frame in enumerate(model.frames) if frame.name == name]
+    if len(ids) > 1:
+        bodies = [i for i in ids if model.frames[i].type == pin.FrameType.BODY]
+        ids = bodies or ids
+    return ids[0] if ids else None
+
+
 def _frozen(a: np.ndarray) -> np.ndarray:
     """Return a read-only float copy of ``a``."""
     out = np.array(a, dtype=float)
@@ -145,7 +159,7 @@ class Arm:
             raise InvalidInput(f"dh: expected a DHTable or None, got a {type(dh).__name__}")
         if not 1 <= model.njoints - 1 <= MAX_JOINTS:
             raise InvalidInput(f"an Arm has 1 to {MAX_JOINTS} joints, this model has {model.njoints - 1}")
-        if not model.existFrame(tip):
+        if frame_id(model, tip) is None:
             frames = [f.name for f in model.frames]
             raise InvalidInput(f"tip frame {tip!r} is not in the model; frames: {frames}")
         if model.nq != model.nv or model.nq != model.njoints - 1:
@@ -166,7 +180,7 @@ class Arm:
         self.name = name
         self.tip = tip
         self.dh = dh
-        self.frame_id = model.getFrameId(tip)
+        self.frame_id = frame_id(model, tip)
         frame = model.frames[self.frame_id]
         if frame.parentJoint != model.njoints - 1:
             raise InvalidInput(f"tip frame {tip!r} is not attached after the last joint of the chain")
@@ -207,6 +221,31 @@ class Arm:
             # kept once (a concurrent first access keeps the first): the Arm stays immutable
             self.__dict__.setdefault("_geometry", loaded)
         return self.__dict__["_geometry"]
+
+    def exact_geometry(self):
+        """Return the collision geometry's exact shapes (an ArmGeometry or None), the proxy not needed.
+
+        The geometry already read (:attr:`geometry`) when it has been; else it is read from its
+        URDF without fitting the sphere proxy (which takes seconds to minutes on some arms'
+        meshes) and not kept: for drawing the shapes (:mod:`planner.view`), not for distances.
+        """
+        if "_geometry" in self.__dict__:
+            return self.__dict__["_geometry"]
+        source = self._geometry_source
+        if source is None or not hasattr(source, "load"):
+            return source
+        from planner.collision.geometry import GeometrySource
+
+        if not isinstance(source, GeometrySource):  # e.g. capsules: no proxy to leave out
+            return source.load(self._model)
+        return source.load(self._model, proxy=False)
+
+    @property
+    def geometry_urdf(self) -> str | None:
+        """The URDF file the collision geometry is (or is to be) read from, without reading it; or None."""
+        if "_geometry" in self.__dict__:
+            return getattr(self.__dict__["_geometry"], "source", None) or None
+        return getattr(self._geometry_source, "urdf", None)
 
     @property
     def model(self) -> pin.Model:
