@@ -65,10 +65,9 @@ def on_limits_near_singular(draw):
 def _every_answer_is_a_solution(rounded_ik, case) -> None:
     """The answers of nearest and solve (at the arm angles of q and of the answer) are solutions.
 
-    And, where the closed form is SrsIK (11 decimals), nearest is no farther from q_ref than the
-    configuration the pose came from, nor than the numeric IK's answer (+1e-9; both solutions,
-    so no allowance for a pose error). NearIK's distances are not asserted here: 3 of the 300
-    draws of the slow run are farther (test_near_ik_known_miss).
+    And nearest is no farther from q_ref than the configuration the pose came from, nor than
+    the numeric IK's answer (+1e-9; both solutions, so no allowance for a pose error), for
+    SrsIK (11 decimals) and NearIK (6, 8) alike.
     """
     digits, u, offsets, ref = case
     arm, ik = rounded_ik(digits)
@@ -82,8 +81,11 @@ def _every_answer_is_a_solution(rounded_ik, case) -> None:
     for x in (q, qn):
         for row in ik.solve(T, ik.arm_angle(x)[0]):
             assert_solution(arm, row, T)
-    if not isinstance(ik, SrsIK):  # NearIK (6, 8 decimals): its distances, see test_near_ik_known_miss
-        return
+    assert_no_farther(arm, T, q, q_ref, qn)
+
+
+def assert_no_farther(arm, T, q, q_ref, qn) -> None:
+    """Assert that nearest's answer qn is no farther from q_ref than q nor the numeric IK's (+1e-9)."""
     dn = float(np.linalg.norm(qn - q_ref))
     assert dn <= float(np.linalg.norm(q - q_ref)) + 1e-9
     try:
@@ -109,12 +111,13 @@ def test_every_answer_is_a_solution_300(rounded_ik, case):
     _every_answer_is_a_solution(rounded_ik, case)
 
 
-@pytest.mark.xfail(strict=True, reason="open: NearIK's nearest is farther than q here (planner/ik/near.py)")
 def test_near_ik_known_miss(rounded_ik):
     """Found by the 300-draw run: 8 decimals (NearIK), θ2 = −1e-6, every joint on a limit.
 
-    nearest answers a solution 7.4392597 from q_ref, farther than the configuration the pose came
-    from (6.2928738) and than solve_numeric's (7.4390393); the same on main before the 1e-12 rule.
+    nearest answered a solution 7.4392597 from q_ref, farther than the configuration the pose
+    came from (6.2928738) and than solve_numeric's (7.4390393): that one is an isolated point of
+    the real arm's solutions at a corner of the box, whose ideal counterpart (1e-9 … 5e-9 beyond
+    the limits) only the widened ideal arm's ranked candidates reach (NearIK._ranked).
     """
     arm, ik = rounded_ik(8)
     q = arm.lower + np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0]) * (arm.upper - arm.lower)
@@ -123,6 +126,43 @@ def test_near_ik_known_miss(rounded_ik):
     qn = ik.nearest(T, arm.lower)
     assert_solution(arm, qn, T)
     assert np.linalg.norm(qn - arm.lower) <= np.linalg.norm(q - arm.lower) + 1e-9
+
+
+@st.composite
+def corners_near_singular(draw):
+    """(digits, q fractions, offsets, q_ref fractions): every joint on a limit but θ2, θ4 or θ6 near 0.
+
+    6 or 8 decimals (NearIK); one or two of θ2, θ4, θ6 within 1e-12 … 1e-6 of 0 (either sign),
+    every other joint on a limit; q_ref a corner of the box or anywhere in it.
+    """
+    digits = draw(st.sampled_from([6, 8]))
+    u = [draw(st.sampled_from([0.0, 1.0])) for _ in range(7)]
+    singular = draw(st.lists(st.sampled_from([1, 3, 5]), min_size=1, max_size=2, unique=True))
+    offsets = {j: draw(st.sampled_from([-1.0, 1.0])) * 10.0 ** -draw(st.floats(6.0, 12.0)) for j in singular}
+    fractions = draw(st.sampled_from([st.sampled_from([0.0, 1.0]), st.floats(0.0, 1.0)]))
+    ref = draw(st.lists(fractions, min_size=7, max_size=7))
+    return digits, u, offsets, ref
+
+
+@settings(derandomize=True, deadline=None, max_examples=40)
+@given(corners_near_singular())
+def test_near_ik_nearest_at_corners(rounded_ik, case):
+    """Next to singular configurations at corners of the box NearIK's nearest is no farther than q or numeric.
+
+    There the real arm's solution can be an isolated point (the solutions leave the box at
+    once), whose ideal counterpart lies just beyond the limits: on main 5 of these 30 draws
+    answered farther than q or than solve_numeric (by 2e-3 … 0.7).
+    """
+    digits, u, offsets, ref = case
+    arm, ik = rounded_ik(digits)
+    q = arm.lower + np.array(u) * (arm.upper - arm.lower)
+    for j, x in offsets.items():
+        q[j] = x
+    T = arm.fk(q)
+    q_ref = arm.lower + np.array(ref) * (arm.upper - arm.lower)
+    qn = ik.nearest(T, q_ref)
+    assert_solution(arm, qn, T)
+    assert_no_farther(arm, T, q, q_ref, qn)
 
 
 def test_misfit_rows_and_samples_are_solutions(rounded_ik):

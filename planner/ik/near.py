@@ -475,6 +475,7 @@ class NearIK:
         self.upper.setflags(write=False)
         self._hold = {"armar": 0, "panda": 6, "srs": None}[near.kind]
         self._wide: list = []  # [] before the first use, then [the widened ideal solver or None]
+        self._wider: dict = {}  # widening [rad] → the ideal solver widened by it, or None (_widened_by)
         self._polisher = Polisher(arm)
         self._axis = _aligned_axis(arm) if near.kind == "srs" else None
         self._reach_slack = _REACH_GAIN * near.deviation + 1e-12
@@ -653,8 +654,11 @@ class NearIK:
         """Return the numeric IK's answer from q_ref, polished and checked.
 
         The numeric IK at its default tol 1e-10, then, where that answer polishes onto no
-        solution, at 1e-12 from q_ref alone (no restarts: the retry is for q_ref's basin, and
-        where it stops short there each restart runs to its patience): at the aligned corner
+        solution, at 1e-12 from q_ref alone (the retry is for q_ref's basin), and where that
+        stops short, at 1e-12 with its restarts (a 6-decimal iiwa with the wrist triple aligned,
+        θ4 = 1e-8, θ6 = 1e-6: the answer at 1e-10 stops 3.6e-11 short and the retry from q_ref
+        fails, where a restart reaches the pose 2.9110 from q_ref, against nearest's 2.9476 from
+        the aligned family's seeds; 0.6 ms): at the aligned corner
         the first stops ~5e-11 short where no finish reaches the pose (held-out 282828 pose 9),
         while asking every pose for 1e-12 lets it iterate on from points that do polish onto
         it, along the self-motion, to farther
@@ -673,7 +677,8 @@ class NearIK:
         for tol, restarts, proof in (
             (_NUMERIC_TOL, 50, certify),
             (POSE_TOL, 0, False),
-        ):  # (the second from q_ref only)
+            (POSE_TOL, 50, False),
+        ):  # (the second from q_ref only, the third with restarts where that fails)
             try:
                 q = solve_numeric(
                     self.arm, T, q_ref, closed_form=False, tol=tol, restarts=restarts, certify=proof
@@ -1046,10 +1051,14 @@ class NearIK:
         configuration or within the stretched elbow's band (:meth:`_doubtful`), more seeds
         compete: the ideal arm's solutions on a grid of its redundancy parameter and at its
         intervals' ends and middles (the nearest polished, the nearest of those descended), the
-        local solve from q_ref, and at the aligned corner q_ref projected onto it
-        (:meth:`_aligned_seeds`); the nearest that passes is returned. With none, the numeric
-        IK decides (:class:`Unreachable` only with its proof, else NotConverged). At the aligned
-        corner and with one triple aligned the reduced problem's solutions compete
+        local solve from q_ref, the SRS arm's candidates ranked on its ideal arm widened by the
+        pose's bound on how far beyond the limits a real solution's counterpart can lie
+        (:meth:`_ranked`, :meth:`_pose_widening`: at a corner of the box next to a singular
+        configuration the real solution can be an isolated point), and at the aligned corner
+        q_ref projected onto it (:meth:`_aligned_seeds`); the nearest that passes is returned.
+        With none, the numeric IK decides (:class:`Unreachable` only with its proof, else
+        NotConverged). At the aligned corner and with one triple aligned the reduced problem's
+        solutions compete
         (:meth:`_reduced`); at the corner, with none found, the seeds are also spread over its
         family (:meth:`_scattered`) before the numeric IK, whose failure there raises
         NotConverged saying so; where some seed solved it, the numeric IK from q_ref competes
@@ -1059,7 +1068,8 @@ class NearIK:
         :meth:`_pair_landed`); the nearest three distinct answers, and the numeric
         IK's apart from them (it displaces none of the three), are each descended over flat
         solution sets (:meth:`_flattened`);
-        the nearest is settled and moved across its tolerance band (:meth:`_banded`).
+        the nearest is settled, descended within the solutions to 5e-13 (:meth:`_in_band`) and
+        moved across its tolerance band (:meth:`_banded`).
         The answer is the real arm's locally nearest solution from the
         best seed, not proved its global nearest (benchmarks/ik_near.md counts how often the
         numeric IK's local answer was nearer).
@@ -1163,6 +1173,7 @@ class NearIK:
         local = self._from_ref(T, ref, w) if local is None else local
         if local is not None:
             found.append(local)
+        found += self._ranked(T, ref, w, bar=min((_dist(x, ref, w) for x in found), default=math.inf))
         for x in self._aligned_seeds(T, ref):  # the stretched corner, where the polish stalls
             on_limit = (x == self.lower) | (x == self.upper)
             starts = [self._polish(T, x), self._polisher.finish(T, x)]
@@ -1214,7 +1225,8 @@ class NearIK:
             best = min(flat + sheets, key=lambda x: _dist(x, ref, w))
             if self._near_bound(best):  # creeping toward an arc's end on a bound: more rounds
                 best = self._flattened(T, best, ref, w, rounds=_FLAT_MORE)
-            return self._banded(T, self._settled(T, best, ref, w, doubtful=True), ref, w)
+            best = self._in_band(T, self._settled(T, best, ref, w, doubtful=True), ref, w)
+            return self._banded(T, best, ref, w)
         return self._numeric(T, ref, w)
 
     def _flattened(
@@ -1287,6 +1299,20 @@ class NearIK:
         """Return whether a joint of q (7,) lies within :data:`_SETTLE_NEAR` of a bound, not on it."""
         gap = np.minimum(q - self.lower, self.upper - q)
         return bool(np.any((gap > _ON_BOUND) & (gap < _SETTLE_NEAR)))
+
+    def _in_band(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
+        """Return q, or its descent among the solutions to :data:`_POLISHED_TOL` where that passes, nearer.
+
+        Where the exact solutions lie just beyond a limit (the elbow on its limit on a rounded
+        iiwa, θ2 ≈ 0), those within the limits reproduce T to 5e-13 at best: the descents within
+        1.001 ‖e‖ of a seed's error, or 0.1 POSE_TOL, cannot move there (8 decimals, θ2 = 1.6e-10,
+        six joints on limits: 6.08626 from q_ref, where the descent within the band reaches
+        6.08445 and the numeric IK stopped at 6.08445).
+        """
+        p = self._polisher.descend(T, q, ref, weights=w, tol=_POLISHED_TOL)
+        if _dist(p, ref, w) < _dist(q, ref, w) and self._passes(T, p[None])[0]:
+            return p
+        return q
 
     def _banded(self, T: np.ndarray, q: np.ndarray, ref: np.ndarray, w) -> np.ndarray:
         """Return q, or q moved across its tolerance band toward ref when that passes and is nearer.
@@ -1717,16 +1743,42 @@ class NearIK:
         of 2.0942 needs 2.0968 on the ideal arm): those seed the polish, clipped into the limits.
         """
         if not self._wide:
+            self._wide.append(self._widened_by(min(_WIDEN_GAIN * self.deviation, _WIDEN_CAP)))
+        return self._wide[0]
+
+    def _widened_by(self, widening: float):
+        """Return the ideal arm's closed form with its ranges ``widening`` [rad] longer at both ends, or None.
+
+        (At most a quarter of what a range lacks of a full turn; None where the widened arm has no
+        closed form.) Built once per widening.
+        """
+        if widening not in self._wider:
             from planner.ik.analytic import analytic
 
             room = np.maximum(2.0 * math.pi - (self.upper - self.lower), 0.0)
-            widen = np.minimum(min(_WIDEN_GAIN * self.deviation, _WIDEN_CAP), 0.25 * room)
+            widen = np.minimum(widening, 0.25 * room)
             try:
                 arm = self.ideal_arm.with_limits(lower=self.lower - widen, upper=self.upper + widen)
-                self._wide.append(analytic(arm))
+                self._wider[widening] = analytic(arm)
             except InvalidInput:
-                self._wide.append(None)
-        return self._wide[0]
+                self._wider[widening] = None
+        return self._wider[widening]
+
+    def _pose_widening(self, T: np.ndarray) -> float:
+        """Return how far beyond the limits T's real solutions can have their ideal counterparts [rad].
+
+        The widened arm's min(32 δ, 0.05) (:meth:`_widened`), and within the stretched elbow's
+        band (:meth:`_elbow_poses`) that band b = min(2 √(4δ/c), 0.5): there the real arm's
+        solutions spread over elbow angles |θ4 − θ4*| ≲ b about the ideal arm's, where σ_min(J)
+        ~ |sin θ4| and the counterpart of a real solution with joints on their limits moves
+        with them, ~η/σ_min beyond the limits (6 decimals, θ4 = −1e-7, six joints on limits: the
+        counterpart of the solution the pose came from is among the ranked candidates of the arm
+        widened by 1e-3, not of the arm widened by 2e-5 or 1e-4).
+        """
+        widening = min(_WIDEN_GAIN * self.deviation, _WIDEN_CAP)
+        if self._elbow_poses(T):
+            widening = max(widening, self._band())
+        return widening
 
     def _ideal_nearest(
         self, T: np.ndarray, ref: np.ndarray, w, options
@@ -1756,6 +1808,44 @@ class NearIK:
         """
         gap = np.maximum(np.minimum(ref - self.lower, self.upper - ref), 0.0) ** 2  # (0 beyond a limit)
         return float(gap.min() if w is None else (w * gap).min())
+
+    def _ranked(self, T: np.ndarray, ref: np.ndarray, w, *, bar: float) -> list[np.ndarray]:
+        """Return the solutions refined from the widened ideal SRS arm's ranked candidates (:meth:`nearest`).
+
+        The widened arm's feasible set holds the ideal counterparts of the real solutions that
+        lie within its widening ω (:meth:`_widened`) of the limits, so a real solution x has a
+        counterpart c with |c_j − x_j| ≲ ω and its distance √d(x) ≥ √d(c) − ω √(Σ w_j). Its
+        search's candidates (the distance's local minima over every branch's feasible arm-angle
+        intervals, nearest first, at most 64: ``SrsIK._ranked_rows``) are clipped into the limits
+        and each refined on the arm (:meth:`_refine`: Newton, undamped Gauss–Newton with its
+        joints on a limit held, the descent), until a candidate is farther than the nearest
+        solution known (``bar``, lowered by each one found) by more than that slack. At a corner
+        of the box next to a singular configuration (8 decimals, θ2 = −1e-6, six joints on their
+        limits) the real solution is an isolated point there, its counterpart the 10th candidate
+        (the nearer nine lie beyond the limits on the widened arm and on the real one: none
+        refines), which no seed of the grid, the intervals' ends or the local solves reaches.
+        Empty for the other structures.
+        """
+        wide = self._widened_by(self._pose_widening(T))
+        ranked = getattr(wide, "_ranked_rows", None)
+        if ranked is None:
+            return []
+        wv = np.ones(7) if w is None else w
+        rows = np.clip(ranked(T, ref, wv), self.lower, self.upper)
+        slack = float(np.max(wide.upper - self.upper)) * math.sqrt(float(wv.sum()))
+        out: list[np.ndarray] = []
+        tried = np.zeros((0, 7))
+        for x in rows:  # (nearest first)
+            if math.sqrt(_dist(x, ref, w)) > math.sqrt(bar) + slack:
+                break
+            if not len(_apart(x[None], tried, _SAME)):
+                continue
+            tried = np.concatenate([tried, x[None]])
+            p = self._refine(T, x, ref, w)
+            if p is not None:
+                out.append(p)
+                bar = min(bar, _dist(p, ref, w))
+        return out
 
     def _wide_nearest(
         self, T: np.ndarray, ref: np.ndarray, w, options, *, beyond: bool = False
