@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from test_ik_srs_rounded import iiwa_urdf, pose_error
 
@@ -146,12 +146,19 @@ def corners_near_singular(draw):
 
 @settings(derandomize=True, deadline=None, max_examples=40)
 @given(corners_near_singular())
+@example(case=(6, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0], {3: -1e-7}, [0.0] * 6 + [1.0]))
+@example(case=(6, [0.0, 1.0, 0.0, 0.0, 1.0, 0.0, 0.0], {3: -1e-7}, [0.0] * 7))
+@example(case=(8, [0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0], {1: 1.6e-10}, [0.9, 0.1, 0.0, 0.5, 0.0, 1.0, 0.9]))
 def test_near_ik_nearest_at_corners(rounded_ik, case):
     """Next to singular configurations at corners of the box NearIK's nearest is no farther than q or numeric.
 
     There the real arm's solution can be an isolated point (the solutions leave the box at
-    once), whose ideal counterpart lies just beyond the limits: on main 5 of these 30 draws
-    answered farther than q or than solve_numeric (by 2e-3 … 0.7).
+    once), whose ideal counterpart lies beyond the limits by up to the stretched elbow's band
+    (NearIK._pose_widening); or the exact solutions lie just beyond a limit and those within it
+    reproduce T to 5e-13 at best (NearIK._in_band). The examples are draws of this family that
+    failed before: 7.3773 from q_ref where q is 4.6832; NotConverged where q is a solution;
+    6.0440 where the numeric IK's answer is 6.0422 (the 40 draws passed there too: ~3 % of such
+    draws missed, 2 of 40 corner poses of a fresh seed).
     """
     digits, u, offsets, ref = case
     arm, ik = rounded_ik(digits)
