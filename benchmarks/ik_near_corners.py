@@ -122,7 +122,7 @@ def against(other: str, poses: int, seed: int) -> str:
         other_tree(req)
         one_call(**req)
     load_before, started = start()
-    rows = []
+    rows, misses = [], []
     for i, (digits, kind, q, q_ref) in enumerate(cases):
         req = dict(digits=digits, q=q.tolist(), q_ref=q_ref.tolist())
         got = {}
@@ -132,6 +132,12 @@ def against(other: str, poses: int, seed: int) -> str:
         for r in got.values():
             r["miss"] = not r["ok"] or r["dist"] > bound + 1e-9
         rows.append((digits, kind, got[True], got[False]))
+        if got[True]["miss"] or got[False]["miss"]:
+            misses.append(
+                f"- pose {i} ({digits} decimals, {kind}): this {got[True]['dist']}, other"
+                f" {got[False]['dist']}, bound {bound:.9g}; q = {np.round(q, 12).tolist()},"
+                f" q_ref = {np.round(q_ref, 12).tolist()}"
+            )
     other_tree.close()
     lines = [
         f"`python benchmarks/ik_near_corners.py --against OTHER --poses {poses} --seed {seed}`:"
@@ -152,7 +158,7 @@ def against(other: str, poses: int, seed: int) -> str:
             f" {np.percentile(co, 99):.0f} → {np.percentile(c, 99):.0f} |"
             f" {np.median(c) / np.median(co):.2f} |"
         )
-    lines += ["", machine(load_before, started)]
+    lines += ["", "Misses:" if misses else "No misses.", *misses, "", machine(load_before, started)]
     return "\n".join(lines) + "\n"
 
 

@@ -123,6 +123,7 @@ _FOLD_SAME = 1e-4  # rad: a row beside t this close to one at t is that one
 _SPLIT_SLACK = 1e-6  # rad: a re-split's q_a + q_b this far from the row's (clipped into both ranges)
 _BRANCH_SAME = 0.1  # rad: an unchecked branch this near an answer (its pairs by their sums) is that one's
 _PANDA_PAIRS = ((0, 1, 2), (2, 3, 4))  # (a, m, b): the Panda's axes a and b coincide where q_m = 0
+_SRS_PAIRS = ((0, 1, 2), (2, 3, 4), (4, 5, 6))  # (a, m, b): an SRS arm's axes a and b coincide where θ_m = 0
 _SPLITS_TRIED = 12  # at most this many splits of an aligned pair finished for nearest (_split_roots)
 _NUMERIC_TOL = 1e-10  # the numeric IK's first tol (its default), before POSE_TOL (_numeric)
 _STALLED = 1e-6  # ‖e‖ [m, rad] below which a local solve from q_ref that stalls is finished undamped
@@ -1431,7 +1432,11 @@ class NearIK:
         """Return the solutions from the pair families' members nearest ref (SRS arms, the elbow bent).
 
         With θ2 (θ6) of a member within ``self._small`` of 0 and the elbow bent (no
-        :func:`aligned_sets`), axes 1 and 3 (5 and 7) nearly coincide: the ideal arm's solutions
+        :func:`aligned_sets`), axes 1 and 3 (5 and 7) nearly coincide, and with the elbow
+        stretched (θ4 there, θ2 and θ6 not: no aligned triple) axes 3 and 5 (8 decimals,
+        θ4 = 1e-10, five joints on limits: the real arm's nearest, 4.0085 from q_ref, is a
+        re-split of θ3 + θ5 on the shoulder's other branch, which no other seed reached; 5.9766
+        before): the ideal arm's solutions
         keep only θ_a + s θ_b (s = ±1 the axes' relative sense), and the real arm's are a curve
         near that family, σ_min(J) ~ 1e-7, where the descents creep. Each such pair's member
         nearest ref within both joints' limits, on the best 2π line of the sum
@@ -1450,10 +1455,10 @@ class NearIK:
         search = self._polisher._search(T)
         seeds: list[tuple[float, np.ndarray, np.ndarray]] = []
         families: dict = {}  # the distinct pair families: key → (member, pairs, senses)
-        for x in members:
+        for x in (y for m in members for y in flips(m)):  # (the other shoulder and wrist branches too)
             if aligned_sets(x, self._small):
                 continue  # the elbow stretched: the triples' families (_reduced)
-            pairs = [(a, b) for a, m, b in ((0, 1, 2), (4, 5, 6)) if abs(math.sin(x[m])) <= self._small]
+            pairs = [(a, b) for a, m, b in _SRS_PAIRS if abs(math.sin(x[m])) <= self._small]
             if not pairs:
                 continue
             omega = search.error_jacobian(np.clip(x, lo, hi))[1][3:]
