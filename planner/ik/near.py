@@ -1174,7 +1174,8 @@ class NearIK:
         local = self._from_ref(T, ref, w) if local is None else local
         if local is not None:
             found.append(local)
-        found += self._ranked(T, ref, w, bar=min((_dist(x, ref, w) for x in found), default=math.inf))
+        bar = min((_dist(x, ref, w) for x in found), default=math.inf)
+        found += self._ranked(T, ref, w, bar=bar, floor=None if q_wide is None else _dist(q_wide, ref, w))
         for x in self._aligned_seeds(T, ref):  # the stretched corner, where the polish stalls
             on_limit = (x == self.lower) | (x == self.upper)
             starts = [self._polish(T, x), self._polisher.finish(T, x)]
@@ -1444,9 +1445,9 @@ class NearIK:
         θ_a = (w_a r_a + w_b (c − s r_b)) / (w_a + w_b) clipped to the line's box; where no line
         meets both ranges, the member's own split), seeds the reduced iteration
         (:func:`reduced_solve`, F = the pairs' first joints), slid along its curve
-        (:func:`slide`), descended, checked.
-        At most :data:`_PAIR_SEEDS` distinct seeds, nearest ref first; then the landings over
-        each distinct pair family (:meth:`_pair_landed`). Empty for other arms.
+        (:func:`slide`), descended, checked. At most :data:`_PAIR_SEEDS` distinct seeds, nearest
+        ref first; then the landings over each distinct pair family (:meth:`_pair_landed`).
+        Empty for other arms.
         """
         if self.structure != "srs":
             return []
@@ -1455,7 +1456,9 @@ class NearIK:
         search = self._polisher._search(T)
         seeds: list[tuple[float, np.ndarray, np.ndarray]] = []
         families: dict = {}  # the distinct pair families: key → (member, pairs, senses)
-        for x in (y for m in members for y in flips(m)):  # (the other shoulder and wrist branches too)
+        # with the elbow stretched also the members' other shoulder and wrist branches (their pair
+        # sums re-split into the limits: the branch of the nearest)
+        for x in (y for m in members for y in (flips(m) if abs(math.sin(m[3])) <= self._small else [m])):
             if aligned_sets(x, self._small):
                 continue  # the elbow stretched: the triples' families (_reduced)
             pairs = [(a, b) for a, m, b in _SRS_PAIRS if abs(math.sin(x[m])) <= self._small]
@@ -1477,9 +1480,10 @@ class NearIK:
                     y[a], y[b] = ya, family._into(sense * (total - ya), lo[b], hi[b])
             seeds.append((_dist(y, ref, w), y, F))
             rest = ~np.isin(np.arange(7), [j for a, b in pairs for j in (a, (a + b) // 2, b)])
-            families.setdefault(
-                (*key, *np.round(np.clip(x, lo, hi)[rest], 1)), (np.clip(x, lo, hi), pairs, senses)
-            )
+            if (2, 4) not in pairs:  # (the elbow pair's members alone: its lattice was ~2.5× the cost)
+                families.setdefault(
+                    (*key, *np.round(np.clip(x, lo, hi)[rest], 1)), (np.clip(x, lo, hi), pairs, senses)
+                )
         seeds.sort(key=lambda c: c[0])
         out: list[np.ndarray] = []
         tried: list[np.ndarray] = []
@@ -1769,7 +1773,7 @@ class NearIK:
                 self._wider[widening] = None
         return self._wider[widening]
 
-    def _pose_widening(self, T: np.ndarray) -> float:
+    def _pose_widening(self, T: np.ndarray | None) -> float:
         """Return how far beyond the limits T's real solutions can have their ideal counterparts [rad].
 
         The widened arm's min(32 δ, 0.05) (:meth:`_widened`), and within the stretched elbow's
@@ -1778,10 +1782,10 @@ class NearIK:
         ~ |sin θ4| and the counterpart of a real solution with joints on their limits moves
         with them, ~η/σ_min beyond the limits (6 decimals, θ4 = −1e-7, six joints on limits: the
         counterpart of the solution the pose came from is among the ranked candidates of the arm
-        widened by 1e-3, not of the arm widened by 2e-5 or 1e-4).
+        widened by 1e-3, not of the arm widened by 2e-5 or 1e-4). T None: the widened arm's.
         """
         widening = min(_WIDEN_GAIN * self.deviation, _WIDEN_CAP)
-        if self._elbow_poses(T):
+        if T is not None and self._elbow_poses(T):
             widening = max(widening, self._band())
         return widening
 
@@ -1814,7 +1818,9 @@ class NearIK:
         gap = np.maximum(np.minimum(ref - self.lower, self.upper - ref), 0.0) ** 2  # (0 beyond a limit)
         return float(gap.min() if w is None else (w * gap).min())
 
-    def _ranked(self, T: np.ndarray, ref: np.ndarray, w, *, bar: float) -> list[np.ndarray]:
+    def _ranked(
+        self, T: np.ndarray, ref: np.ndarray, w, *, bar: float, floor: float | None
+    ) -> list[np.ndarray]:
         """Return the solutions refined from the widened ideal SRS arm's ranked candidates (:meth:`nearest`).
 
         The widened arm's feasible set holds the ideal counterparts of the real solutions that
@@ -1824,20 +1830,27 @@ class NearIK:
         intervals, nearest first, at most 64: ``SrsIK._ranked_rows``) are clipped into the limits
         and each refined on the arm (:meth:`_refine`: Newton, undamped Gauss–Newton with its
         joints on a limit held, the descent), until a candidate is farther than the nearest
-        solution known (``bar``, lowered by each one found) by more than that slack. At a corner
+        solution known (``bar``, lowered by each one found) by more than that slack (none where
+        ``floor``, the distance of the widened arm's nearest (:meth:`_widened`, when the pose's
+        widening is that arm's), is already beyond it: no candidate is nearer than that nearest;
+        ~50 ms of NumPy search saved). At a corner
         of the box next to a singular configuration (8 decimals, θ2 = −1e-6, six joints on their
         limits) the real solution is an isolated point there, its counterpart the 10th candidate
         (the nearer nine lie beyond the limits on the widened arm and on the real one: none
         refines), which no seed of the grid, the intervals' ends or the local solves reaches.
         Empty for the other structures.
         """
-        wide = self._widened_by(self._pose_widening(T))
+        widening = self._pose_widening(T)
+        wide = self._widened_by(widening)
         ranked = getattr(wide, "_ranked_rows", None)
         if ranked is None:
             return []
         wv = np.ones(7) if w is None else w
-        rows = np.clip(ranked(T, ref, wv), self.lower, self.upper)
         slack = float(np.max(wide.upper - self.upper)) * math.sqrt(float(wv.sum()))
+        if floor is not None and widening == self._pose_widening(None):
+            if math.sqrt(floor) > math.sqrt(bar) + slack:
+                return []
+        rows = np.clip(ranked(T, ref, wv), self.lower, self.upper)
         out: list[np.ndarray] = []
         tried = np.zeros((0, 7))
         for x in rows:  # (nearest first)
