@@ -158,7 +158,13 @@ def against(other: str, poses: int, seed: int) -> str:
             f" {np.percentile(co, 99):.0f} → {np.percentile(c, 99):.0f} |"
             f" {np.median(c) / np.median(co):.2f} |"
         )
-    lines += ["", "Misses:" if misses else "No misses.", *misses, "", machine(load_before, started)]
+    lines += [
+        "",
+        "Poses either tree missed:" if misses else "No misses.",
+        *misses,
+        "",
+        machine(load_before, started),
+    ]
     return "\n".join(lines) + "\n"
 
 
