@@ -1435,7 +1435,7 @@ class NearIK:
         With θ2 (θ6) of a member within ``self._small`` of 0 and the elbow bent (no
         :func:`aligned_sets`), axes 1 and 3 (5 and 7) nearly coincide, and with the elbow
         stretched (θ4 there, θ2 and θ6 not: no aligned triple) axes 3 and 5 (8 decimals,
-        θ4 = 1e-10, five joints on limits: the real arm's nearest, 4.0085 from q_ref, is a
+        θ4 = 1e-10, the six other joints on limits: the real arm's nearest, 4.0085 from q_ref, is a
         re-split of θ3 + θ5 on the shoulder's other branch, which no other seed reached; 5.9766
         before): the ideal arm's solutions
         keep only θ_a + s θ_b (s = ±1 the axes' relative sense), and the real arm's are a curve
@@ -1480,7 +1480,7 @@ class NearIK:
                     y[a], y[b] = ya, family._into(sense * (total - ya), lo[b], hi[b])
             seeds.append((_dist(y, ref, w), y, F))
             rest = ~np.isin(np.arange(7), [j for a, b in pairs for j in (a, (a + b) // 2, b)])
-            if (2, 4) not in pairs:  # (the elbow pair's members alone: its lattice was ~2.5× the cost)
+            if (2, 4) not in pairs:  # (the elbow pair: its members only, not its lattice)
                 families.setdefault(
                     (*key, *np.round(np.clip(x, lo, hi)[rest], 1)), (np.clip(x, lo, hi), pairs, senses)
                 )
