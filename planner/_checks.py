@@ -496,12 +496,16 @@ def as_matrix(
 ) -> np.ndarray:
     """Return ``value`` as a finite float array of the given shape (-1 = any length).
 
+    A wrong shape is named with a letter per free axis: (−1, 3) as "(N, 3)", (−1, −1) as "(N, M)".
+
     With ``bound``, entries beyond ±bound are refused; with ``cap``, more than ``cap`` rows
     (first axis) are refused before the array is copied.
     """
     if cap is not None and isinstance(value, np.ndarray) and value.ndim and value.shape[0] > cap:
         raise InvalidInput(f"{name}: expected at most {cap} rows, got {show(value)}")
-    want = "(" + ", ".join("N" if s == -1 else str(s) for s in shape) + (",)" if len(shape) == 1 else ")")
+    free = iter("NMKL")  # each free axis its own letter: (−1, −1) reads "(N, M)", not "(N, N)"
+    want = "(" + ", ".join(next(free, "N") if s == -1 else str(s) for s in shape)
+    want += ",)" if len(shape) == 1 else ")"
     arr = _as_float(value, name, want)
     if arr.ndim != len(shape) or any(s not in (-1, a) for s, a in zip(shape, arr.shape, strict=True)):
         raise InvalidInput(f"{name} must have shape {want}, got shape {arr.shape}")

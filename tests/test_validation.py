@@ -103,6 +103,17 @@ def test_as_vector_shape_and_finiteness():
         c.as_vector([0.0, np.nan, 0.0], 3)
 
 
+def test_as_matrix_names_each_free_axis_with_its_own_letter():
+    """A (−1, −1) shape reads "(N, M)": "(N, N)" asked for a square matrix that was never meant."""
+    with pytest.raises(pl.InvalidInput, match=r"^P must have shape \(N, M\), got shape \(6,\)$"):
+        c.as_matrix(np.zeros(6), (-1, -1), "P")
+    with pytest.raises(pl.InvalidInput, match=r"shape \(N, 3\), got shape \(2, 4\)"):
+        c.as_matrix(np.zeros((2, 4)), (-1, 3), "x")
+    with pytest.raises(pl.InvalidInput, match=r"shape \(N,\), got shape \(2, 2\)"):
+        c.as_matrix(np.zeros((2, 2)), (-1,), "v")
+    np.testing.assert_array_equal(c.as_matrix([[1, 2, 3]], (-1, -1), "P"), [[1.0, 2.0, 3.0]])
+
+
 @pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")
 def test_as_pose_matrix_and_extreme_values():
     R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])

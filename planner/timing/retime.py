@@ -122,7 +122,7 @@ def _waypoints(path) -> np.ndarray:
     """
     if isinstance(path, Trajectory):
         path = path.q
-    if isinstance(path, np.ndarray) and path.ndim == 1:  # as_matrix would ask for a shape "(N, N)"
+    if isinstance(path, np.ndarray) and path.ndim == 1:  # as_matrix would only ask for a shape "(N, M)"
         raise InvalidInput(
             f"path: expected waypoints (K, n), one row of n joint values per waypoint (K ≥ 2), got "
             f"one row of shape {path.shape}: stack the configurations, e.g. np.stack([q_start, q_goal])"
