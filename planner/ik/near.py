@@ -475,7 +475,6 @@ class NearIK:
         self.lower.setflags(write=False)
         self.upper.setflags(write=False)
         self._hold = {"armar": 0, "panda": 6, "srs": None}[near.kind]
-        self._wide: list = []  # [] before the first use, then [the widened ideal solver or None]
         self._wider: dict = {}  # widening [rad] → the ideal solver widened by it, or None (_widened_by)
         self._polisher = Polisher(arm)
         self._axis = _aligned_axis(arm) if near.kind == "srs" else None
@@ -1751,9 +1750,7 @@ class NearIK:
         have counterparts on the ideal arm only beyond it (the rtb-data iiwa's θ4 at 2.0940
         of 2.0942 needs 2.0968 on the ideal arm): those seed the polish, clipped into the limits.
         """
-        if not self._wide:
-            self._wide.append(self._widened_by(min(_WIDEN_GAIN * self.deviation, _WIDEN_CAP)))
-        return self._wide[0]
+        return self._widened_by(self._pose_widening(None))
 
     def _widened_by(self, widening: float):
         """Return the ideal arm's closed form with its ranges ``widening`` [rad] longer at both ends, or None.
