@@ -14,13 +14,12 @@ import numpy as np
 import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
-from test_ik_srs_rounded import iiwa_urdf, in_limits, pose_error
+from test_ik_srs_exact import assert_no_farther, assert_solution
+from test_ik_srs_rounded import iiwa_urdf
 
 import planner as pl
-from planner.errors import NotConverged
-from planner.ik import analytic, solve_numeric
+from planner.ik import analytic
 from planner.ik.srs import SrsIK
-from planner.ik.srs.solver import SOLUTION_TOL
 
 
 @pytest.fixture(scope="module")
@@ -31,10 +30,6 @@ def rounded11(tmp_path_factory):
     ik = analytic(arm)
     assert isinstance(ik, SrsIK) and ik.params.misfit > 1e-12
     return arm, ik
-
-
-def _solutions(arm, rows, T) -> bool:
-    return all(in_limits(arm, r) and pose_error(arm, r, T) <= SOLUTION_TOL for r in rows)
 
 
 @settings(max_examples=25, deadline=None, derandomize=True)
@@ -64,12 +59,8 @@ def test_solve_at_both_singularities_answers_solutions(rounded11, u, ends, theta
     T = arm.fk(q)
     q_ref = arm.lower + np.array(r) * (arm.upper - arm.lower)
     qn = ik.nearest(T, q_ref)
-    assert _solutions(arm, [qn], T)
-    assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(q - q_ref) + 1e-9
+    assert_solution(arm, qn, T)
     for x in (q, qn):
-        assert _solutions(arm, ik.solve(T, ik.arm_angle(x)[0]), T)
-    try:
-        qm = solve_numeric(arm, T, q_ref, closed_form=False, tol=1e-12)
-    except NotConverged:
-        return
-    assert np.linalg.norm(qn - q_ref) <= np.linalg.norm(qm - q_ref) + 1e-9
+        for row in ik.solve(T, ik.arm_angle(x)[0]):
+            assert_solution(arm, row, T)
+    assert_no_farther(arm, T, q, q_ref, qn)

@@ -43,8 +43,9 @@ offsets from joint i + 1 to joint 7. So ‖∂ξ_i[d]‖² ≤ (√i ρ_i / L + 
 L_G² = Σ_i of that + L_c² (L_c: the row c's constant, 0 for a joint, √3 for the arm angle). The
 Frobenius norm bounds the spectral one.
 
-**The SRS arm angle: a G without the task rows.** On an arm that is exactly SRS (axes 1–3 meet
-at the shoulder, 5–7 at the wrist: :attr:`SrsParams.misfit` = 0) the arm angle's branch turns
+**The SRS arm angle: a G without the task rows.** On an arm that is SRS (axes 1–3 meet at the
+shoulder, 5–7 at the wrist; the collision-free intervals take it for :attr:`SrsParams.misfit` ≤
+1e-14, ``collision_free.SPLIT_MISFIT``: a URDF's rounding) the arm angle's branch turns
 the shoulder frame about the fixed shoulder–wrist axis u, R₀₃(ψ) = Rot(u, ψ) R₀₃(0), keeps θ4
 (fixed by |W − S|) and holds the hand still. So its world angular velocities are u from joints
 1–3 and 0 from the whole chain: with J_s = [ω₁ ω₂ ω₃] and J_w = [ω₅ ω₆ ω₇] the world axes,
@@ -187,7 +188,7 @@ class SelfMotion:
         """Return the G̃ bound for the arm angle about ``axis`` (3,) of an exactly SRS arm (module notes).
 
         The caller vouches for the structure (axes 1–3 and 5–7 meeting in points, as
-        :class:`~planner.ik.SrsIK` finds with a misfit of 0); the tube's sample check still
+        :class:`~planner.ik.SrsIK` finds them to its misfit); the tube's sample check still
         catches a branch that is not this one.
         """
         if arm.n != 7:
