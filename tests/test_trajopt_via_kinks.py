@@ -64,6 +64,26 @@ def test_the_search_ends_at_the_minimizer_of_a_kinked_cost(c0, a0, b, start):
         assert s[0] == pytest.approx(truth, abs=1e-6)
 
 
+@pytest.mark.parametrize("knot", [1, N - 1])
+def test_a_time_held_on_the_first_or_last_inner_knot(knot):
+    """A kink minimum on knot 1 or N − 1: the neighbour beyond it (knot 0 or N, an end) is not tried.
+
+    Before, the search asked for the time of knot N (on_knot's loop never ended: locate caps its
+    interval at N − 1). V = 5 (s − c)² + |s − knot/N| with c beside the knot: the minimizer is the knot.
+    """
+    at = knot / N
+    c = at + (0.01 if knot == 1 else -0.01)
+
+    def value(s):
+        side = 1.0 if locate(float(s[0]), N)[0] >= knot else -1.0
+        return 5.0 * (s[0] - c) ** 2 + abs(s[0] - at), np.array([10.0 * (s[0] - c) + side])
+
+    s, _ = search(value, np.array([at]), np.ones(1, bool), xtol=1e-10, kinks=np.array([True]), intervals=N)
+    assert s[0] == on_knot(knot, N)
+    with pytest.raises(ValueError, match="not an inner knot"):
+        on_knot(N, N)
+
+
 def test_a_kink_minimum_without_its_mask_exhausts_the_budget_naming_the_times():
     """The smooth steps cross the kink and back: NotConverged after exactly budget(2, 1e-10) = 74 solves."""
     value, count = _kinked(10.0, 0.37, 1.0), [0]

@@ -445,6 +445,8 @@ def on_knot(j: int, intervals: int, *, side: int = 1) -> float:
     right-hand value (interval j, τ = 0) or the left-hand one (interval j − 1, τ = h_s) of the
     cubic's third derivative there.
     """
+    if not 0 < j < intervals:  # (knots 0 and N are the motion's ends: no time is held there)
+        raise ValueError(f"on_knot: knot {j} is not an inner knot of {intervals} intervals")
     s = j / intervals
     if side > 0:
         while locate(s, intervals)[0] < j:
@@ -601,6 +603,11 @@ def search(
         s = lower  # a held time on a neighbouring knot of less V: the others searched again from there
 
 
+def _spaced(s: np.ndarray) -> bool:
+    """Whether the normalized times s (sorted) are more than MIN_GAP from each other and the ends."""
+    return bool(np.min(np.diff(np.r_[0.0, s, 1.0])) > MIN_GAP)
+
+
 def _lower_knot(solve, solved, s: np.ndarray, held: np.ndarray, intervals: int) -> np.ndarray | None:
     """Return s with one held time moved to a neighbouring knot where V is lower, or None.
 
@@ -611,9 +618,11 @@ def _lower_knot(solve, solved, s: np.ndarray, held: np.ndarray, intervals: int) 
     for v in np.flatnonzero(held):
         j = locate(float(s[v]), intervals)[0]
         for k in (j - 1, j + 1):
+            if not 0 < k < intervals:
+                continue
             trial = s.copy()
             trial[v] = on_knot(k, intervals)
-            if not 0 < k < intervals or np.min(np.diff(np.r_[0.0, trial, 1.0])) <= MIN_GAP:
+            if not _spaced(trial):
                 continue
             if solved(trial) and float(solve(trial)[0]) < V:
                 return trial
@@ -662,7 +671,7 @@ def _descend(solve, s0, free, step, xtol, model, kinks, intervals, refused, *, a
                 continue
             at_knot = s.copy()
             at_knot[v] = on_knot(b, intervals)
-            if np.min(np.diff(np.r_[0.0, at_knot, 1.0])) > MIN_GAP:
+            if _spaced(at_knot):
                 raise _Kink(at_knot, s, int(v), b)
 
     z = gaps.start()
