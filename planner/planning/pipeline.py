@@ -425,8 +425,6 @@ def _leg(
     """Plan one leg from q0 to ``target`` on ``model`` (the module's stages 1–5)."""
     clock = time.perf_counter()
     check_endpoint(model, q0, names[0])
-    if target.shape == (arm.n,):
-        check_endpoint(model, target, names[1])  # the message names the via point
     goals, source, candidates = goal_configurations(model, q0, target, seed=seed, what=names[1])
     goal_time = time.perf_counter() - clock
 
