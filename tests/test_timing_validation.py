@@ -74,5 +74,6 @@ def test_bad_paths_are_refused(path):
 
 def test_a_single_configuration_is_named_as_such():
     """One configuration (n,) for a path: it was told to have shape "(N, N)"."""
-    with pytest.raises(pl.InvalidInput, match=r"waypoints \(K, n\).*one row of shape \(6,\).*np.stack"):
-        retime(np.zeros(6), v_max=1.0, a_max=1.0, j_max=100.0)
+    for row in (np.zeros(6), [0.0] * 6):
+        with pytest.raises(pl.InvalidInput, match=r"waypoints \(K, n\).*one row of shape \(6,\).*np.stack"):
+            retime(row, v_max=1.0, a_max=1.0, j_max=100.0)

@@ -122,15 +122,28 @@ def _waypoints(path) -> np.ndarray:
     """
     if isinstance(path, Trajectory):
         path = path.q
-    if isinstance(path, np.ndarray) and path.ndim == 1:  # as_matrix would only ask for a shape "(N, M)"
-        raise InvalidInput(
+    try:
+        Q = as_matrix(path, (-1, -1), "path (K, n) [rad]", bound=MAX_MAGNITUDE, cap=MAX_PATH_POINTS)
+    except InvalidInput:
+        row = _one_row(path)
+        if row is None:
+            raise
+        raise InvalidInput(  # as_matrix would only ask for a shape "(N, M)"
             f"path: expected waypoints (K, n), one row of n joint values per waypoint (K ≥ 2), got "
-            f"one row of shape {path.shape}: stack the configurations, e.g. np.stack([q_start, q_goal])"
-        )
-    Q = as_matrix(path, (-1, -1), "path (K, n) [rad]", bound=MAX_MAGNITUDE, cap=MAX_PATH_POINTS)
+            f"one row of shape {row}: stack the configurations, e.g. np.stack([q_start, q_goal])"
+        ) from None
     check_count(Q.shape[0], "path (its waypoints K)", min=2, cap=MAX_PATH_POINTS)
     check_count(Q.shape[1], "path (its joints n)", min=1, cap=MAX_JOINTS)
     return Q
+
+
+def _one_row(path) -> tuple[int, ...] | None:
+    """Return the shape (n,) of ``path`` when it is one flat row (a configuration), else None."""
+    try:
+        shape = np.shape(path)
+    except (ValueError, TypeError):  # ragged, or not array-like
+        return None
+    return shape if len(shape) == 1 else None
 
 
 def _chord_knots(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
