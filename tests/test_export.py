@@ -263,8 +263,8 @@ def test_every_point_time_read_back_is_within_the_trajectory(whole_ns, fraction,
     assert times[-1] <= duration and times[-1] > duration - 2e-9
     q = traj.at(times)[0]  # raises if a time is past the end
     np.testing.assert_allclose(np.array([p["positions"] for p in message["points"]]), q, atol=1e-12)
-    if fraction == 0.0:
-        np.testing.assert_allclose(message["points"][-1]["positions"], traj.q[-1], atol=0)
+    if float(_message_times(message)[-1]) == traj.duration * NS:  # the last stamp is the end itself
+        np.testing.assert_array_equal(message["points"][-1]["positions"], traj.q[-1])
 
 
 def test_two_cubics_take_two_segments_ending_on_their_break():
