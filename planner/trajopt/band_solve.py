@@ -31,7 +31,7 @@ import os
 import numpy as np
 from scipy.linalg import get_lapack_funcs
 
-from planner._native import AVX2_FLAGS, compile_enabled, compile_library, cpu_runs_avx2, packaged_library
+from planner._native import AVX2_FLAGS, compile_enabled, cpu_runs_avx2, load_library
 from planner.errors import InvalidInput
 
 __all__ = ["band_solve", "band_solve_numpy", "compiled"]
@@ -48,15 +48,12 @@ def _library():
         # the package's build (setup.py: generic, and for AVX2 CPUs a second one; the same
         # operations without fused multiply-adds, so the same answers), else one compiled now
         avx2 = cpu_runs_avx2()
-        flags = f"{_FLAGS} {AVX2_FLAGS}" if avx2 else _FLAGS
-        path = packaged_library(_SOURCE, "band_solve_avx2" if avx2 else "band_solve")
-        path = path or compile_library(_SOURCE, "band_solve", flags=flags)
-        lib = None
-        if path is not None:
-            try:
-                lib = ctypes.CDLL(path)
-            except OSError:
-                lib = None
+        lib = load_library(
+            _SOURCE,
+            "band_solve_avx2" if avx2 else "band_solve",
+            flags=f"{_FLAGS} {AVX2_FLAGS}" if avx2 else _FLAGS,
+            what="the banded solves of the hand-cost Newton run",
+        )
         if lib is not None:
             i32, ptr = ctypes.c_int, ctypes.c_void_p
             lib.band_solve.argtypes = [i32, i32, ptr, i32, ptr]
