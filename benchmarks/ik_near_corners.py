@@ -22,10 +22,10 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 
 import numpy as np
+from ik_near_heldout import pose_error, rounded_iiwas
 from interleave import Other, machine, start
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -35,16 +35,9 @@ _ARMS: dict = {}
 def arm_ik(digits: int):
     """Return (arm, analytic(arm)) of pybullet's iiwa 14 written with ``digits`` decimals (cached)."""
     if digits not in _ARMS:
-        import planner as pl
         from planner.ik import analytic
 
-        sys.path.insert(0, os.path.join(HERE, os.pardir, "tests"))
-        from test_ik_srs_rounded import iiwa_urdf
-
-        path = os.path.join(tempfile.mkdtemp(), f"iiwa_{digits}.urdf")
-        with open(path, "w") as f:
-            f.write(iiwa_urdf(digits))
-        arm = pl.robots.from_urdf(path, tip="tool0")
+        arm = rounded_iiwas((digits,))[digits]
         _ARMS[digits] = (arm, analytic(arm))
     return _ARMS[digits]
 
@@ -81,9 +74,7 @@ def one_call(digits: int, q: list, q_ref: list) -> dict:
     except PlannerError as e:
         return dict(cpu=time.thread_time() - c0, dist=None, ok=False, error=type(e).__name__)
     cpu = time.thread_time() - c0
-    F = arm.fk(s)
-    err = max(float(np.linalg.norm(F[:3, 3] - T[:3, 3])), float(np.abs(F[:3, :3] - T[:3, :3]).max()))
-    ok = err <= 1e-12 and bool(np.all(s >= arm.lower) and np.all(s <= arm.upper))
+    ok = pose_error(arm, s, T) <= 1e-12 and bool(np.all(s >= arm.lower) and np.all(s <= arm.upper))
     return dict(cpu=cpu, dist=float(np.linalg.norm(s - q_ref)), ok=ok, error=None)
 
 
