@@ -541,7 +541,8 @@ def _checked(t: np.ndarray, q: np.ndarray, v_max, a_max, j_max, limits, *, band_
         return ratios, None
     knots = _knot_states(t, q)
     *steps, excess, per_step = _polynomial_ratios(knots, dt, v_max, a_max, j_max, limits)
-    if excess is not None and excess > _SPLINE_POSITION_TOL:
+    over = excess is not None and excess > _SPLINE_POSITION_TOL
+    if over:
         # the spline's interpolation error where the path touches a limit, ~ J dt³ / 1000 (at
         # dt = 4 ms, 1–4 µrad on 3 of 117 random walks clipped to the limits): it scales with
         # the speed cubed, so it is charged as a jerk excess (e/tol)·(1 + 10⁻³), which lowers
@@ -553,7 +554,7 @@ def _checked(t: np.ndarray, q: np.ndarray, v_max, a_max, j_max, limits, *, band_
         r[:-1] = np.maximum(r[:-1], p)
         r[1:] = np.maximum(r[1:], p)
         folded.append(r)
-    if excess is not None and excess > _SPLINE_POSITION_TOL:
+    if over:
         return (*folded, ratios[3]), None
     return (*folded, ratios[3]), (knots, None if excess is None else max(excess, 0.0))
 
