@@ -745,12 +745,13 @@ def _grasp_scenes(arm, scene, task: Task) -> tuple[list, dict[str, list[str]], s
     held = CollisionModel(carrying, free)
     unchecked, hint = _contacts(task, free)
     # the lift off the supports and the setting down on them: those pairs unchecked there only
-    lifting, lowering = (
-        CollisionModel(carrying, Scene(free.objects, allowed=free.allowed | {(grasp.name, b) for b in names}))
-        if (names := unchecked.get(key))
-        else held
-        for key in ("lift", "set_down")
-    )
+    # (one model per set of supports: the usual table is both legs')
+    models: dict = {(): held}
+    for names in (tuple(unchecked.get(key, ())) for key in ("lift", "set_down")):
+        if names not in models:
+            allowed = free.allowed | {(grasp.name, b) for b in names}
+            models[names] = CollisionModel(carrying, Scene(free.objects, allowed=allowed))
+    lifting, lowering = (models[tuple(unchecked.get(key, ()))] for key in ("lift", "set_down"))
     scenes = []
     for i in range(len(task.via) + 1):  # leg i ends at via[i] (the last at the target)
         if i < pick:
